@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.25)
+project(svodag VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1")
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+# Debian's OpenVDB ships its Find module outside CMake's default search path.
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+
+find_package(Threads REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(OpenVDB REQUIRED COMPONENTS openvdb)
+find_package(GTest REQUIRED)
+find_library(XXHASH_LIBRARY xxhash REQUIRED)
+
+# Folders in dependency order: each one only uses the ones above it.
+add_subdirectory(core)        # svodag::core     voxel coordinates, voxel sets, the DAG in memory
+add_subdirectory(formats)     # svodag::formats  bytes on disk: meshes, .svdag, SVO encodings, OpenVDB
+add_subdirectory(pipeline)    # svodag::pipeline voxelize, octree, reduce, build driver
+add_subdirectory(apps)        # the svodag command line
+
+enable_testing()
+add_subdirectory(tests)
+add_subdirectory(bench)

@@ -1,0 +1,8 @@
+add_library(svodag_core
+  dag.cpp
+  svo.cpp
+  voxel_set.cpp
+)
+add_library(svodag::core ALIAS svodag_core)
+target_include_directories(svodag_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(svodag_core PUBLIC SVODAG_VERSION="${PROJECT_VERSION}")

@@ -1,0 +1,128 @@
+#include "core/dag.h"
+
+#include <algorithm>
+#include <bit>
+
+namespace svodag {
+
+DagView Dag::view() const {
+  DagView v;
+  v.depth = depth;
+  for (const auto& level : interior) v.interior.emplace_back(level);
+  v.leaves = leaves;
+  return v;
+}
+
+uint64_t interiorNodeCount(std::span<const uint32_t> words) {
+  uint64_t count = 0;
+  for (size_t at = 0; at < words.size(); at += 1 + std::popcount(childMaskOf(words[at]))) ++count;
+  return count;
+}
+
+std::vector<uint64_t> dagNodesPerLevel(const DagView& dag) {
+  std::vector<uint64_t> counts;
+  for (auto words : dag.interior) counts.push_back(interiorNodeCount(words));
+  counts.push_back(dag.leaves.size());
+  return counts;
+}
+
+TreeCounts countTree(const DagView& dag) {
+  TreeCounts counts;
+  if (dag.interior.empty() || dag.interior[0].empty()) {
+    counts.svoNodesPerLevel.assign(dag.levelCount(), 0);
+    return counts;
+  }
+  // paths[ref]: paths from the root to the node at reference `ref` of the level.
+  std::vector<uint64_t> paths{1};
+  for (int l = 0; l + 1 < dag.levelCount(); ++l) {
+    auto words = dag.interior[l];
+    const bool childIsLeaf = l + 2 == dag.levelCount();
+    std::vector<uint64_t> childPaths(childIsLeaf ? dag.leaves.size() : dag.interior[l + 1].size(), 0);
+    uint64_t levelNodes = 0;
+    for (size_t at = 0; at < words.size();) {
+      const int children = std::popcount(childMaskOf(words[at]));
+      levelNodes += paths[at];
+      for (int c = 0; c < children; ++c) childPaths[words[at + 1 + c]] += paths[at];
+      at += 1 + children;
+    }
+    counts.svoNodesPerLevel.push_back(levelNodes);
+    paths = std::move(childPaths);
+  }
+  uint64_t leafNodes = 0;
+  for (size_t i = 0; i < dag.leaves.size(); ++i) {
+    leafNodes += paths[i];
+    counts.voxels += paths[i] * std::popcount(dag.leaves[i]);
+  }
+  counts.svoNodesPerLevel.push_back(leafNodes);
+  return counts;
+}
+
+namespace {
+
+void decodeNode(const DagView& dag, int level, uint64_t ref, uint64_t key, std::vector<Brick>& out) {
+  if (level == dag.levelCount() - 1) {
+    out.push_back({key, dag.leaves[ref]});
+    return;
+  }
+  auto words = dag.interior[level];
+  const uint32_t mask = childMaskOf(words[ref]);
+  int slot = 0;
+  for (int octant = 0; octant < 8; ++octant)
+    if (mask >> octant & 1) decodeNode(dag, level + 1, words[ref + 1 + slot++], key << 3 | octant, out);
+}
+
+}  // namespace
+
+VoxelSet decodeDag(const DagView& dag) {
+  VoxelSet set;
+  set.depth = dag.depth;
+  if (!dag.interior.empty() && !dag.interior[0].empty()) decodeNode(dag, 0, 0, 0, set.bricks);
+  return set;
+}
+
+std::string findMinimalityFault(const DagView& dag) {
+  const int levels = dag.levelCount();
+  std::vector<std::vector<bool>> referenced(levels);
+  for (int l = 1; l < levels - 1; ++l) referenced[l].assign(dag.interior[l].size(), false);
+  referenced[levels - 1].assign(dag.leaves.size(), false);
+
+  for (int l = 0; l + 1 < levels; ++l) {
+    auto words = dag.interior[l];
+    if (l == 0 && interiorNodeCount(words) != 1) return "level 0: the root level must hold exactly one node";
+    std::span<const uint32_t> previous;
+    uint64_t index = 0;
+    for (size_t at = 0; at < words.size(); ++index) {
+      const size_t length = 1 + std::popcount(childMaskOf(words[at]));
+      std::span<const uint32_t> node = words.subspan(at, length);
+      if (childMaskOf(node[0]) == 0) return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is empty";
+      if (index > 0 && !std::lexicographical_compare(previous.begin(), previous.end(), node.begin(), node.end()))
+        return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is not after node " +
+               std::to_string(index - 1) + " (levels must be sorted and hold no two equal nodes)";
+      for (size_t c = 1; c < length; ++c) referenced[l + 1][node[c]] = true;
+      previous = node;
+      at += length;
+    }
+  }
+  for (size_t i = 0; i < dag.leaves.size(); ++i) {
+    if (dag.leaves[i] == 0) return "leaf level: leaf " + std::to_string(i) + " is empty";
+    if (i > 0 && dag.leaves[i - 1] >= dag.leaves[i])
+      return "leaf level: leaf " + std::to_string(i) + " is not after leaf " + std::to_string(i - 1) +
+             " (levels must be sorted and hold no two equal nodes)";
+  }
+  for (int l = 1; l < levels; ++l) {
+    const bool leafLevel = l == levels - 1;
+    uint64_t index = 0;
+    if (leafLevel) {
+      for (size_t i = 0; i < dag.leaves.size(); ++i)
+        if (!referenced[l][i]) return "leaf level: leaf " + std::to_string(i) + " is never referenced";
+    } else {
+      auto words = dag.interior[l];
+      for (size_t at = 0; at < words.size(); at += 1 + std::popcount(childMaskOf(words[at])), ++index)
+        if (!referenced[l][at])
+          return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is never referenced";
+    }
+  }
+  return {};
+}
+
+}  // namespace svodag

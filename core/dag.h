@@ -1,0 +1,69 @@
+#pragma once
+// The sparse voxel DAG in memory (Kämpe et al. 2013), level by level.
+//
+// A DAG of depth d has d-1 levels: interior levels 0 .. d-3 (root first) and
+// the leaf level d-2, whose nodes are 4x4x4 bricks held as 64-bit masks.
+// An interior node is a header word (child mask in the low 8 bits, the other
+// bits zero) followed by one child reference per set bit, in octant order
+// (octant = x | y<<1 | z<<2). A reference from level l points into level l+1:
+// it is the word offset of the child node when level l+1 is interior, and the
+// child's index when level l+1 is the leaf level. Levels refer only downward,
+// so each can be stored, checksummed and merged on its own.
+//
+// The canonical (minimal) DAG: no node is empty, every node below the root is
+// referenced, and each level is sorted strictly ascending (leaves by mask,
+// interior nodes by their words compared lexicographically). Strict order
+// implies that no level holds two equal nodes, and it makes the bytes depend
+// only on the voxel set.
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/voxel_set.h"
+
+namespace svodag {
+
+struct DagView {
+  int depth = kMinDepth;
+  std::vector<std::span<const uint32_t>> interior;  // depth-2 levels, root first
+  std::span<const uint64_t> leaves;
+
+  int levelCount() const { return static_cast<int>(interior.size()) + 1; }
+};
+
+struct Dag {
+  int depth = kMinDepth;
+  std::vector<std::vector<uint32_t>> interior;
+  std::vector<uint64_t> leaves;
+
+  DagView view() const;
+  friend bool operator==(const Dag&, const Dag&) = default;
+};
+
+inline uint32_t childMaskOf(uint32_t headerWord) { return headerWord & 0xffu; }
+
+// Number of nodes in an interior level (walks the words; assumes a valid level).
+uint64_t interiorNodeCount(std::span<const uint32_t> words);
+
+// Nodes per level, root first, leaves last.
+std::vector<uint64_t> dagNodesPerLevel(const DagView& dag);
+
+struct TreeCounts {
+  std::vector<uint64_t> svoNodesPerLevel;  // nodes the same voxels take as a tree
+  uint64_t voxels = 0;
+};
+
+// Counts paths from the root to every node, two levels at a time, so it needs
+// memory for the two largest adjacent levels only. Assumes a valid DAG; the
+// counts cannot overflow (at most 8^level paths reach a node of a level).
+TreeCounts countTree(const DagView& dag);
+
+// The voxels, in canonical brick form. Assumes a structurally valid DAG.
+VoxelSet decodeDag(const DagView& dag);
+
+// Empty when the DAG is canonical and minimal; otherwise the first fault,
+// e.g. "level 5: node 17 is not after node 16 (levels must be sorted, unique)".
+std::string findMinimalityFault(const DagView& dag);
+
+}  // namespace svodag

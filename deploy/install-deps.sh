@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs every Debian package svodag needs. Idempotent: apt-get update and
+# install run only when a package is missing, so a second run takes a second.
+set -euo pipefail
+
+packages=(
+  cmake ninja-build g++ pkg-config
+  clang libclang-rt-14-dev          # libFuzzer for the reader's fuzz target
+  libopenvdb-dev libopenvdb-tools libboost-iostreams-dev libtbb-dev
+  libcgal-dev libgmp-dev libmpfr-dev
+  libdraco-dev draco
+  libopenimageio-dev openimageio-tools libopencv-core-dev
+  libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
+  python3
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+echo "install-deps: installing ${missing[*]}"
+sudo_cmd=()
+[ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
+export DEBIAN_FRONTEND=noninteractive
+"${sudo_cmd[@]}" apt-get update -q
+"${sudo_cmd[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"

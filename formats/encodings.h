@@ -1,0 +1,48 @@
+#pragma once
+// The four encodings the seed paper compares, each a real byte encoder with a
+// decoder that gives back exactly the voxels it encoded. Leaves are 4x4x4
+// bricks (64-bit masks) in all four, so the sizes compare the interior
+// structure. All integers are little-endian. docs/format.md describes them.
+//
+//   pointer-only SVO    interior node = 8 child pointers (u32 word offsets
+//                       into the buffer, 0 = no child); leaf = u64 mask
+//   mask-pointer SVO    u32 interior-node count, then per interior node an
+//                       8-bit child mask and the u32 index of its first child
+//                       (5 bytes, children contiguous); then u64 leaf masks
+//   breadth-first SVO   child masks only: u8 per interior node in
+//                       breadth-first order, then u64 leaf masks
+//   mask-pointer DAG    u32 level count, u32 word count per level, then the
+//                       levels' words exactly as in a .svdag file
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/dag.h"
+#include "core/svo.h"
+
+namespace svodag {
+
+enum class Encoding { PointerSvo, MaskPointerSvo, BreadthFirstSvo, MaskPointerDag };
+
+inline constexpr Encoding kAllEncodings[] = {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo,
+                                             Encoding::MaskPointerDag};
+
+std::string encodingName(Encoding e);  // "pointer SVO", ...
+std::string encodingKey(Encoding e);   // "pointer_svo", ... (JSON keys)
+
+std::vector<uint8_t> encodePointerSvo(const Svo& svo);
+std::vector<uint8_t> encodeMaskPointerSvo(const Svo& svo);
+std::vector<uint8_t> encodeBreadthFirstSvo(const Svo& svo);
+std::vector<uint8_t> encodeMaskPointerDag(const DagView& dag);
+
+// Each decoder validates what it reads and throws svodag::Error (Format) on
+// bytes that do not decode; `depth` is the grid the bytes were encoded for.
+VoxelSet decodePointerSvo(std::span<const uint8_t> bytes, int depth);
+VoxelSet decodeMaskPointerSvo(std::span<const uint8_t> bytes, int depth);
+VoxelSet decodeBreadthFirstSvo(std::span<const uint8_t> bytes, int depth);
+VoxelSet decodeMaskPointerDag(std::span<const uint8_t> bytes, int depth);
+
+VoxelSet decode(Encoding e, std::span<const uint8_t> bytes, int depth);
+
+}  // namespace svodag

@@ -1,0 +1,31 @@
+#pragma once
+// Triangle meshes in, in double precision. For now the readers hold the
+// whole mesh in memory (PLY and OFF); polygons are fan-triangulated.
+// Errors name the file and the place: "scan.ply: face 12: vertex index 99999
+// out of range (37706 vertices)".
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace svodag {
+
+struct TriangleMesh {
+  std::vector<std::array<double, 3>> vertices;
+  std::vector<std::array<uint32_t, 3>> triangles;
+};
+
+TriangleMesh readMesh(const std::string& path);  // by extension: .ply, .off
+TriangleMesh readPly(const std::string& path);
+TriangleMesh readOff(const std::string& path);
+
+// Binary little-endian PLY with float vertices and int indices.
+void writeBinaryPly(const TriangleMesh& mesh, const std::string& path);
+
+struct Bounds {
+  std::array<double, 3> min{}, max{};
+};
+// Bounds of the vertices that triangles use; throws on a mesh without triangles.
+Bounds meshBounds(const TriangleMesh& mesh, const std::string& name);
+
+}  // namespace svodag

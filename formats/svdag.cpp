@@ -1,0 +1,276 @@
+#include "formats/svdag.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <xxhash.h>
+
+#include <bit>
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "core/error.h"
+#include "formats/file_io.h"
+#include "formats/svdag_layout.h"
+
+namespace svodag {
+
+using namespace svdag;
+
+namespace {
+
+[[noreturn]] void fail(const std::string& name, const std::string& where, const std::string& fault) {
+  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
+}
+
+std::string sectionName(uint32_t index, int depth) {
+  const int leafLevel = depth - 2;
+  std::string s = "section " + std::to_string(index);
+  if (static_cast<int>(index) < leafLevel) return s + " (interior level " + std::to_string(index) + ")";
+  if (static_cast<int>(index) == leafLevel) return s + " (leaf level " + std::to_string(index) + ")";
+  return s + " (metadata)";
+}
+
+template <class T>
+std::span<const uint8_t> asBytes(std::span<const T> items) {
+  return {reinterpret_cast<const uint8_t*>(items.data()), items.size_bytes()};
+}
+
+uint64_t checksum(std::span<const uint8_t> bytes) { return XXH3_64bits(bytes.data(), bytes.size()); }
+
+// Bit i is set when word i of an interior level starts a node.
+using NodeStarts = std::vector<uint64_t>;
+
+bool isNodeStart(const NodeStarts& starts, uint64_t word) { return starts[word >> 6] >> (word & 63) & 1; }
+
+}  // namespace
+
+SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name) {
+  if (bytes.size() < sizeof(FileHeader))
+    fail(name, "header", "file is truncated: " + std::to_string(bytes.size()) + " bytes, the header alone needs " +
+                             std::to_string(sizeof(FileHeader)));
+  FileHeader header;
+  std::memcpy(&header, bytes.data(), sizeof header);
+  if (std::memcmp(header.magic, kMagic, sizeof kMagic) != 0) {
+    const bool textMode = bytes[1] == 'S' && bytes[2] == 'V' && bytes[3] == 'D';
+    fail(name, "header", textMode ? "wrong magic bytes: the file was altered by a text-mode transfer (line endings or 8th bit)"
+                                  : "wrong magic bytes: not a .svdag file");
+  }
+  if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
+    fail(name, "header", "checksum mismatch: the header is corrupt");
+  if (header.version != kVersion)
+    fail(name, "header", "unknown version " + std::to_string(header.version) + " (this reader knows version " +
+                             std::to_string(kVersion) + ")");
+  if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
+  if (header.depth < uint32_t(kMinDepth) || header.depth > uint32_t(kMaxDepth))
+    fail(name, "header", "depth " + std::to_string(header.depth) + " outside [" + std::to_string(kMinDepth) + ", " +
+                             std::to_string(kMaxDepth) + "]");
+  const int depth = static_cast<int>(header.depth);
+  SvdagContents out;
+  out.transform = {{header.origin[0], header.origin[1], header.origin[2]}, header.voxelSize};
+  if (!out.transform.isValid()) fail(name, "header", "world transform is not finite or voxel size is not positive");
+  const uint32_t levelCount = depth - 1;
+  if (header.sectionCount != levelCount + 1)
+    fail(name, "header", std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) + " needs " +
+                             std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) + " levels and metadata)");
+  const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
+  if (bytes.size() < kTableOffset + tableBytes)
+    fail(name, "section table", "file is truncated: " + std::to_string(bytes.size()) + " bytes, the table ends at byte " +
+                                    std::to_string(kTableOffset + tableBytes));
+  if (checksum(bytes.subspan(kTableOffset, tableBytes)) != header.tableChecksum)
+    fail(name, "section table", "checksum mismatch: the section table is corrupt");
+
+  std::vector<SectionEntry> table(header.sectionCount);
+  std::memcpy(table.data(), bytes.data() + kTableOffset, tableBytes);
+  std::vector<std::span<const uint8_t>> sections;
+  uint64_t previousEnd = kTableOffset + tableBytes;
+  for (uint32_t i = 0; i < header.sectionCount; ++i) {
+    const SectionEntry& e = table[i];
+    const std::string where = sectionName(i, depth);
+    const uint32_t expectedKind = i + 1 < levelCount ? kInteriorLevel : i + 1 == levelCount ? kLeafLevel : kMetadata;
+    if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
+      fail(name, where, "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) +
+                            " where kind " + std::to_string(expectedKind) + " is expected (levels root first, then metadata)");
+    if (e.offset % kSectionAlignment != 0) fail(name, where, "offset " + std::to_string(e.offset) + " is not a multiple of 8");
+    if (e.offset < previousEnd)
+      fail(name, where, "offset " + std::to_string(e.offset) + " overlaps the data before it (ends at " +
+                            std::to_string(previousEnd) + ")");
+    if (e.offset > bytes.size() || e.length > bytes.size() - e.offset)
+      fail(name, where, "file is truncated: the section spans bytes " + std::to_string(e.offset) + " to " +
+                            std::to_string(e.offset + e.length) + " of a " + std::to_string(bytes.size()) + "-byte file");
+    if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
+    const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel ? 8 : 1;
+    if (e.length % unit != 0) fail(name, where, "length " + std::to_string(e.length) + " is not a multiple of " + std::to_string(unit));
+    auto section = bytes.subspan(e.offset, e.length);
+    if (checksum(section) != e.checksum) fail(name, where, "checksum mismatch: the section is corrupt");
+    sections.push_back(section);
+    previousEnd = e.offset + e.length;
+  }
+
+  // Structure of every level: node headers, node counts, then the references.
+  out.dag.depth = depth;
+  std::vector<NodeStarts> starts(levelCount - 1);
+  for (uint32_t l = 0; l + 1 < levelCount; ++l) {
+    const std::string where = sectionName(l, depth);
+    std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[l].data()), sections[l].size() / 4);
+    starts[l].assign((words.size() + 63) / 64, 0);
+    uint64_t nodes = 0;
+    for (size_t at = 0; at < words.size(); ++nodes) {
+      if (words[at] >> 8 != 0)
+        fail(name, where, "node " + std::to_string(nodes) + " (word " + std::to_string(at) + "): reserved header bits are set");
+      const uint32_t mask = childMaskOf(words[at]);
+      if (mask == 0) fail(name, where, "node " + std::to_string(nodes) + " (word " + std::to_string(at) + ") has no children");
+      const size_t length = 1 + std::popcount(mask);
+      if (length > words.size() - at)
+        fail(name, where, "node " + std::to_string(nodes) + " (word " + std::to_string(at) + ") runs past the end of the level");
+      starts[l][at >> 6] |= uint64_t{1} << (at & 63);
+      at += length;
+    }
+    if (nodes != table[l].itemCount)
+      fail(name, where, "holds " + std::to_string(nodes) + " nodes, the section table says " + std::to_string(table[l].itemCount));
+    if (l == 0 && nodes != 1) fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
+    out.dag.interior.push_back(words);
+  }
+  {
+    const uint32_t l = levelCount - 1;
+    const std::string where = sectionName(l, depth);
+    out.dag.leaves = std::span<const uint64_t>(reinterpret_cast<const uint64_t*>(sections[l].data()), sections[l].size() / 8);
+    if (out.dag.leaves.size() != table[l].itemCount)
+      fail(name, where, "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
+                            std::to_string(table[l].itemCount));
+    for (size_t i = 0; i < out.dag.leaves.size(); ++i)
+      if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
+  }
+  for (uint32_t l = 0; l + 1 < levelCount; ++l) {
+    const std::string where = sectionName(l, depth);
+    const bool childIsLeaf = l + 2 == levelCount;
+    const uint64_t childSize = childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
+    auto words = out.dag.interior[l];
+    uint64_t node = 0;
+    for (size_t at = 0; at < words.size(); ++node) {
+      const int children = std::popcount(childMaskOf(words[at]));
+      for (int c = 0; c < children; ++c) {
+        const uint32_t ref = words[at + 1 + c];
+        if (ref >= childSize)
+          fail(name, where, "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
+                                " is out of range (level " + std::to_string(l + 1) + " has " + std::to_string(childSize) +
+                                (childIsLeaf ? " leaves)" : " words)"));
+        if (!childIsLeaf && !isNodeStart(starts[l + 1], ref))
+          fail(name, where, "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
+                                " does not point to the start of a node of level " + std::to_string(l + 1));
+      }
+      at += 1 + children;
+    }
+  }
+  out.voxelCount = countTree(out.dag).voxels;
+  if (out.voxelCount != header.voxelCount)
+    fail(name, "header", "voxel count " + std::to_string(header.voxelCount) + " differs from the " +
+                             std::to_string(out.voxelCount) + " voxels the levels hold");
+
+  auto meta = sections.back();
+  out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
+  const auto parsed = nlohmann::json::parse(out.metadataJson, nullptr, /*allow_exceptions=*/false);
+  if (parsed.is_discarded() || !parsed.is_object())
+    fail(name, sectionName(levelCount, depth), "metadata is not a JSON object");
+  out.fileBytes = bytes.size();
+  return out;
+}
+
+SvdagFile SvdagFile::open(const std::string& path) {
+  SvdagFile file;
+  file.path_ = path;
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw Error(ErrorKind::Io, path + ": not a regular file");
+  }
+  const size_t size = static_cast<size_t>(st.st_size);
+  if (size > 0) {
+    void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+    if (map == MAP_FAILED) {
+      const int err = errno;
+      ::close(fd);
+      throw Error(ErrorKind::Io, path + ": cannot map: " + std::strerror(err));
+    }
+    file.mapping_ = map;
+    file.mappedBytes_ = size;
+  }
+  ::close(fd);
+  file.contents_ = parseSvdag(std::span<const uint8_t>(static_cast<const uint8_t*>(file.mapping_), size), path);
+  return file;
+}
+
+SvdagFile::SvdagFile(SvdagFile&& other) noexcept { *this = std::move(other); }
+
+SvdagFile& SvdagFile::operator=(SvdagFile&& other) noexcept {
+  std::swap(path_, other.path_);
+  std::swap(mapping_, other.mapping_);
+  std::swap(mappedBytes_, other.mappedBytes_);
+  std::swap(contents_, other.contents_);
+  return *this;
+}
+
+SvdagFile::~SvdagFile() {
+  if (mapping_) ::munmap(mapping_, mappedBytes_);
+}
+
+void writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
+                const std::string& metadataJson) {
+  if (dag.depth < kMinDepth || dag.depth > kMaxDepth || static_cast<int>(dag.interior.size()) != dag.depth - 2)
+    throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(dag.depth) + " with " +
+                                         std::to_string(dag.interior.size() + 1) + " levels");
+  if (dag.interior[0].empty()) throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
+  if (!transform.isValid()) throw Error(ErrorKind::Usage, path + ": the world transform is not finite or voxel size not positive");
+  if (const std::string fault = findMinimalityFault(dag); !fault.empty())
+    throw Error(ErrorKind::Internal, path + ": refusing to write a DAG that is not minimal: " + fault);
+  const auto meta = nlohmann::json::parse(metadataJson, nullptr, false);
+  if (meta.is_discarded() || !meta.is_object()) throw Error(ErrorKind::Internal, path + ": metadata is not a JSON object");
+
+  std::vector<std::span<const uint8_t>> sections;
+  for (auto words : dag.interior) sections.push_back(asBytes(words));
+  sections.push_back(asBytes(dag.leaves));
+  sections.push_back(asBytes(std::span<const char>(metadataJson)));
+
+  FileHeader header{};
+  std::memcpy(header.magic, kMagic, sizeof kMagic);
+  header.version = kVersion;
+  header.depth = static_cast<uint32_t>(dag.depth);
+  header.sectionCount = static_cast<uint32_t>(sections.size());
+  for (int a = 0; a < 3; ++a) header.origin[a] = transform.origin[a];
+  header.voxelSize = transform.voxelSize;
+  header.voxelCount = countTree(dag).voxels;
+
+  std::vector<SectionEntry> table(sections.size());
+  uint64_t offset = kTableOffset + table.size() * sizeof(SectionEntry);
+  for (size_t i = 0; i < sections.size(); ++i) {
+    const bool isMeta = i + 1 == sections.size();
+    const bool isLeaf = i + 2 == sections.size();
+    offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
+    table[i].kind = isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel;
+    table[i].level = isMeta ? 0 : static_cast<uint32_t>(i);
+    table[i].offset = offset;
+    table[i].length = sections[i].size();
+    table[i].itemCount = isMeta ? sections[i].size() : isLeaf ? dag.leaves.size() : interiorNodeCount(dag.interior[i]);
+    table[i].checksum = checksum(sections[i]);
+    offset += sections[i].size();
+  }
+  header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
+  header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));
+
+  AtomicFileWriter out(path);
+  out.write(&header, sizeof header);
+  out.write(table.data(), table.size() * sizeof(SectionEntry));
+  for (size_t i = 0; i < sections.size(); ++i) {
+    out.padTo(table[i].offset);
+    out.write(sections[i].data(), sections[i].size());
+  }
+  out.commit();
+}
+
+}  // namespace svodag

@@ -1,0 +1,163 @@
+#include "formats/vdb.h"
+
+#include <openvdb/openvdb.h>
+
+#include <bit>
+#include <cmath>
+#include <filesystem>
+#include <mutex>
+#include <unistd.h>
+
+#include "core/error.h"
+
+namespace svodag {
+
+namespace {
+
+void initializeOpenVdb() {
+  static std::once_flag once;
+  std::call_once(once, [] { openvdb::initialize(); });
+}
+
+openvdb::MaskGrid::Ptr makeMaskGrid(const VoxelSet& voxels, const WorldTransform& transform, const std::string& name) {
+  initializeOpenVdb();
+  auto grid = openvdb::MaskGrid::create();
+  grid->setName(name);
+  auto xform = openvdb::math::Transform::createLinearTransform(transform.voxelSize);
+  xform->postTranslate(openvdb::Vec3d(transform.origin[0] + 0.5 * transform.voxelSize,
+                                      transform.origin[1] + 0.5 * transform.voxelSize,
+                                      transform.origin[2] + 0.5 * transform.voxelSize));
+  grid->setTransform(xform);
+  grid->setGridClass(openvdb::GRID_UNKNOWN);
+  grid->insertMeta("svodag_depth", openvdb::Int32Metadata(voxels.depth));
+  // A 4^3 brick lies inside one 8^3 leaf node: set its bits there directly.
+  auto accessor = grid->getAccessor();
+  for (const Brick& b : voxels.bricks) {
+    const VoxelCoord base = mortonDecode(b.key);
+    const openvdb::Coord origin(int(base.x) * 4, int(base.y) * 4, int(base.z) * 4);
+    auto* leaf = accessor.touchLeaf(origin);
+    for (uint64_t m = b.mask; m; m &= m - 1) {
+      const VoxelCoord local = mortonDecode(static_cast<uint64_t>(std::countr_zero(m)));
+      const openvdb::Coord c = origin.offsetBy(int(local.x), int(local.y), int(local.z));
+      leaf->setValueOn(openvdb::MaskGrid::TreeType::LeafNodeType::coordToOffset(c));
+    }
+  }
+  return grid;
+}
+
+void writeGrid(const openvdb::GridBase::Ptr& grid, const std::string& path) {
+  try {
+    openvdb::io::File file(path);
+    file.write({grid});
+    file.close();
+  } catch (const openvdb::Exception& e) {
+    throw Error(ErrorKind::Io, path + ": OpenVDB could not write the grid: " + e.what());
+  }
+}
+
+}  // namespace
+
+void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path, const std::string& gridName) {
+  checkCanonical(voxels, "OpenVDB export");
+  const std::string temporary = path + ".tmp-" + std::to_string(::getpid());
+  writeGrid(makeMaskGrid(voxels, transform, gridName), temporary);
+  std::error_code ec;
+  std::filesystem::rename(temporary, path, ec);
+  if (ec) {
+    std::filesystem::remove(temporary, ec);
+    throw Error(ErrorKind::Io, path + ": cannot rename the finished file into place");
+  }
+}
+
+VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& scratchPath) {
+  auto grid = makeMaskGrid(voxels, transform, "svodag");
+  VdbSizes sizes;
+  sizes.memUsageBytes = grid->memUsage();
+  writeGrid(grid, scratchPath);
+  sizes.fileBytes = std::filesystem::file_size(scratchPath);
+  std::filesystem::remove(scratchPath);
+  return sizes;
+}
+
+ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName) {
+  initializeOpenVdb();
+  openvdb::GridBase::Ptr grid;
+  try {
+    openvdb::io::File file(path);
+    file.open();
+    if (gridName) {
+      if (!file.hasGrid(*gridName)) throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
+      grid = file.readGrid(*gridName);
+    } else {
+      auto grids = file.getGrids();
+      if (!grids || grids->empty()) throw Error(ErrorKind::Input, path + ": the file holds no grids");
+      grid = (*grids)[0];
+    }
+    file.close();
+  } catch (const openvdb::Exception& e) {
+    throw Error(ErrorKind::Input, path + ": OpenVDB could not read the file: " + e.what());
+  }
+  const std::string where = path + ": grid '" + grid->getName() + "'";
+
+  const openvdb::math::Transform& xform = grid->transform();
+  const openvdb::Vec3d zero = xform.indexToWorld(openvdb::Vec3d(0, 0, 0));
+  const double voxelSize = (xform.indexToWorld(openvdb::Vec3d(1, 0, 0)) - zero).x();
+  for (int axis = 0; axis < 3; ++axis) {
+    openvdb::Vec3d unit(0, 0, 0);
+    unit[axis] = 1;
+    openvdb::Vec3d step = xform.indexToWorld(unit) - zero;
+    openvdb::Vec3d expected(0, 0, 0);
+    expected[axis] = voxelSize;
+    if (!xform.isLinear() || !(voxelSize > 0) || (step - expected).length() > 1e-9 * voxelSize)
+      throw Error(ErrorKind::Input, where + ": the transform is not an axis-aligned uniform scale and translation");
+  }
+
+  const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
+  if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
+  openvdb::Coord shift(0, 0, 0);
+  int depth = -1;
+  const auto meta = grid->getMetadata<openvdb::Int32Metadata>("svodag_depth");
+  if (meta && meta->value() >= kMinDepth && meta->value() <= kMaxDepth) {
+    const int64_t limit = int64_t{1} << meta->value();
+    if (box.min().x() >= 0 && box.min().y() >= 0 && box.min().z() >= 0 && box.max().x() < limit &&
+        box.max().y() < limit && box.max().z() < limit)
+      depth = meta->value();
+  }
+  if (depth < 0) {
+    shift = box.min();
+    const int64_t extent = std::max({int64_t(box.dim().x()), int64_t(box.dim().y()), int64_t(box.dim().z())});
+    depth = kMinDepth;
+    while (depth <= kMaxDepth && (int64_t{1} << depth) < extent) ++depth;
+    if (depth > kMaxDepth)
+      throw Error(ErrorKind::Input, where + ": active voxels span " + std::to_string(extent) + " voxels, more than 2^" +
+                                        std::to_string(kMaxDepth));
+  }
+
+  ImportedVolume out;
+  out.gridName = grid->getName();
+  out.voxels.depth = depth;
+  out.transform.voxelSize = voxelSize;
+  const openvdb::Vec3d originIndex(shift.x() - 0.5, shift.y() - 0.5, shift.z() - 0.5);
+  const openvdb::Vec3d origin = xform.indexToWorld(originIndex);
+  out.transform.origin = {origin.x(), origin.y(), origin.z()};
+
+  std::vector<uint64_t> keys;
+  auto addVoxel = [&](const openvdb::Coord& c) {
+    keys.push_back(mortonEncode({uint32_t(c.x() - shift.x()), uint32_t(c.y() - shift.y()), uint32_t(c.z() - shift.z())}));
+  };
+  const bool known = grid->apply<openvdb::GridTypes>([&](const auto& typed) {
+    for (auto it = typed.tree().cbeginValueOn(); it; ++it) {
+      if (it.isVoxelValue()) {
+        addVoxel(it.getCoord());
+      } else {
+        const openvdb::CoordBBox tile = it.getBoundingBox();
+        for (auto c = tile.begin(); c; ++c) addVoxel(*c);
+      }
+    }
+  });
+  if (!known) throw Error(ErrorKind::Input, where + ": grid type '" + grid->type() + "' is not supported");
+  out.voxels = voxelSetFromKeys(depth, std::move(keys));
+  return out;
+}
+
+}  // namespace svodag

@@ -1,0 +1,33 @@
+#pragma once
+// The build driver: meshes in, one .svdag file out. In memory for now; the
+// stages are the ones of the out-of-core build (docs/architecture.md).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace svodag {
+
+struct BuildOptions {
+  std::vector<std::string> inputs;
+  std::string output;
+  int depth = 0;           // 0: derive from voxelSize
+  double voxelSize = 0.0;  // 0: fit the grid to the bounds at `depth`
+};
+
+struct BuildReport {
+  uint64_t triangles = 0;
+  uint64_t voxels = 0;
+  uint64_t svoNodes = 0;
+  uint64_t dagNodes = 0;
+  uint64_t fileBytes = 0;
+  int depth = 0;
+  double seconds = 0.0;
+};
+
+BuildReport buildInMemory(const BuildOptions& options);
+
+// The active voxels of an OpenVDB grid as a .svdag file (same world transform).
+// An empty gridName takes the file's first grid.
+uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName);
+
+}  // namespace svodag
