@@ -36,7 +36,8 @@ int runInfo(const std::string& path) {
   const auto nodes = dagNodesPerLevel(c.dag);
   uint64_t total = 0;
   for (size_t l = 0; l < nodes.size(); ++l) {
-    std::printf("level %2zu    %llu nodes%s\n", l, static_cast<unsigned long long>(nodes[l]), l + 1 == nodes.size() ? " (4^3 leaf bricks)" : "");
+    std::printf("level %2zu    %12llu nodes  checksum %016llx%s\n", l, static_cast<unsigned long long>(nodes[l]),
+                static_cast<unsigned long long>(c.levelChecksums[l]), l + 1 == nodes.size() ? "  (4^3 leaf bricks)" : "");
     total += nodes[l];
   }
   std::printf("nodes       %llu\n", static_cast<unsigned long long>(total));

@@ -11,7 +11,7 @@ packages=(
   libdraco-dev draco
   libopenimageio-dev openimageio-tools libopencv-core-dev
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
-  python3
+  python3 time                      # time: /usr/bin/time -v for peak memory in bench/
 )
 
 missing=()

@@ -95,10 +95,15 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
       fail(name, where, "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) +
                             " where kind " + std::to_string(expectedKind) + " is expected (levels root first, then metadata)");
-    if (e.offset % kSectionAlignment != 0) fail(name, where, "offset " + std::to_string(e.offset) + " is not a multiple of 8");
-    if (e.offset < previousEnd)
-      fail(name, where, "offset " + std::to_string(e.offset) + " overlaps the data before it (ends at " +
-                            std::to_string(previousEnd) + ")");
+    // Sections follow each other with the least padding that aligns them, and
+    // the padding is zero: every byte of a valid file is checked.
+    const uint64_t expectedOffset = (previousEnd + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
+    if (e.offset != expectedOffset)
+      fail(name, where, "offset " + std::to_string(e.offset) + " where " + std::to_string(expectedOffset) +
+                            " is expected (sections are packed in table order, 8-byte aligned)");
+    if (expectedOffset > bytes.size()) fail(name, where, "file is truncated before the section starts");
+    for (uint64_t at = previousEnd; at < expectedOffset; ++at)
+      if (bytes[at] != 0) fail(name, where, "padding byte " + std::to_string(at) + " before the section is not zero");
     if (e.offset > bytes.size() || e.length > bytes.size() - e.offset)
       fail(name, where, "file is truncated: the section spans bytes " + std::to_string(e.offset) + " to " +
                             std::to_string(e.offset + e.length) + " of a " + std::to_string(bytes.size()) + "-byte file");
@@ -110,6 +115,9 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     sections.push_back(section);
     previousEnd = e.offset + e.length;
   }
+
+  if (previousEnd != bytes.size())
+    fail(name, "end of file", std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
 
   // Structure of every level: node headers, node counts, then the references.
   out.dag.depth = depth;
@@ -176,6 +184,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   const auto parsed = nlohmann::json::parse(out.metadataJson, nullptr, /*allow_exceptions=*/false);
   if (parsed.is_discarded() || !parsed.is_object())
     fail(name, sectionName(levelCount, depth), "metadata is not a JSON object");
+  for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[l].checksum);
   out.fileBytes = bytes.size();
   return out;
 }

@@ -7,6 +7,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "core/dag.h"
 #include "core/world.h"
@@ -18,6 +19,7 @@ struct SvdagContents {
   WorldTransform transform;
   uint64_t voxelCount = 0;
   std::string metadataJson;
+  std::vector<uint64_t> levelChecksums;  // XXH3-64 of each level section, root first
   uint64_t fileBytes = 0;
 };
 

@@ -99,18 +99,16 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   }
   const std::string where = path + ": grid '" + grid->getName() + "'";
 
+  // world = index * M in OpenVDB's row-vector convention: the 3x3 part must
+  // be voxelSize times the identity, the translation is row 3.
   const openvdb::math::Transform& xform = grid->transform();
-  const openvdb::Vec3d zero = xform.indexToWorld(openvdb::Vec3d(0, 0, 0));
-  const double voxelSize = (xform.indexToWorld(openvdb::Vec3d(1, 0, 0)) - zero).x();
-  for (int axis = 0; axis < 3; ++axis) {
-    openvdb::Vec3d unit(0, 0, 0);
-    unit[axis] = 1;
-    openvdb::Vec3d step = xform.indexToWorld(unit) - zero;
-    openvdb::Vec3d expected(0, 0, 0);
-    expected[axis] = voxelSize;
-    if (!xform.isLinear() || !(voxelSize > 0) || (step - expected).length() > 1e-9 * voxelSize)
-      throw Error(ErrorKind::Input, where + ": the transform is not an axis-aligned uniform scale and translation");
-  }
+  if (!xform.isLinear()) throw Error(ErrorKind::Input, where + ": the transform is not linear");
+  const openvdb::Mat4d m = xform.baseMap()->getAffineMap()->getMat4();
+  const double voxelSize = m(0, 0);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (!(voxelSize > 0) || std::abs(m(i, j) - (i == j ? voxelSize : 0.0)) > 1e-12 * voxelSize)
+        throw Error(ErrorKind::Input, where + ": the transform is not an axis-aligned uniform scale and translation");
 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
@@ -137,9 +135,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   out.gridName = grid->getName();
   out.voxels.depth = depth;
   out.transform.voxelSize = voxelSize;
-  const openvdb::Vec3d originIndex(shift.x() - 0.5, shift.y() - 0.5, shift.z() - 0.5);
-  const openvdb::Vec3d origin = xform.indexToWorld(originIndex);
-  out.transform.origin = {origin.x(), origin.y(), origin.z()};
+  for (int a = 0; a < 3; ++a) out.transform.origin[a] = m(3, a) + (double(shift[a]) - 0.5) * voxelSize;
 
   std::vector<uint64_t> keys;
   auto addVoxel = [&](const openvdb::Coord& c) {

@@ -1,7 +1,19 @@
 # One test binary: the unit tests live beside the code they test.
 add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::formats GTest::gtest_main)
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
+
+add_test(NAME cli_end_to_end
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_subdirectory(fuzz)

@@ -241,6 +241,18 @@ TriangleMesh readPly(const std::string& path) {
 
 // --- OFF ---------------------------------------------------------------------
 
+// strtod, unlike operator>>, reads "nan" and "inf", which checkVertex then names.
+static bool readNumbers(std::istringstream& words, std::array<double, 3>& v) {
+  for (double& c : v) {
+    std::string token;
+    if (!(words >> token)) return false;
+    char* end = nullptr;
+    c = std::strtod(token.c_str(), &end);
+    if (end == token.c_str() || *end != '\0') return false;
+  }
+  return true;
+}
+
 TriangleMesh readOff(const std::string& path) {
   std::ifstream in = openInput(path);
   int lineNumber = 0;
@@ -274,7 +286,7 @@ TriangleMesh readOff(const std::string& path) {
   for (uint64_t i = 0; i < vertexCount; ++i) {
     auto words = nextLine("a vertex");
     auto& v = mesh.vertices[i];
-    if (!(words >> v[0] >> v[1] >> v[2])) inputError(where(), "vertex " + std::to_string(i) + ": expected 3 numbers");
+    if (!readNumbers(words, v)) inputError(where(), "vertex " + std::to_string(i) + ": expected 3 numbers");
     checkVertex(v, where(), i);
   }
   std::vector<int64_t> polygon;

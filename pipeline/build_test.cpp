@@ -1,0 +1,96 @@
+#include "pipeline/build.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <random>
+
+#include "core/error.h"
+#include "formats/mesh/mesh.h"
+#include "formats/svdag.h"
+
+namespace svodag {
+
+namespace {
+
+std::string scratch(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
+}
+
+std::vector<char> bytesOf(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+// A closed, bumpy sphere: enough triangles for the order to matter.
+TriangleMesh sphere(int rings, int segments) {
+  TriangleMesh mesh;
+  for (int r = 0; r <= rings; ++r)
+    for (int s = 0; s < segments; ++s) {
+      const double theta = M_PI * r / rings, phi = 2 * M_PI * s / segments;
+      const double radius = 1.0 + 0.1 * std::sin(5 * phi) * std::sin(3 * theta);
+      mesh.vertices.push_back({radius * std::sin(theta) * std::cos(phi), radius * std::sin(theta) * std::sin(phi), radius * std::cos(theta)});
+    }
+  for (int r = 0; r < rings; ++r)
+    for (int s = 0; s < segments; ++s) {
+      const uint32_t a = r * segments + s, b = r * segments + (s + 1) % segments;
+      mesh.triangles.push_back({a, b, a + uint32_t(segments)});
+      mesh.triangles.push_back({b, b + uint32_t(segments), a + uint32_t(segments)});
+    }
+  return mesh;
+}
+
+BuildOptions optionsFor(std::vector<std::string> inputs, const std::string& output, int depth) {
+  BuildOptions o;
+  o.inputs = std::move(inputs);
+  o.output = output;
+  o.depth = depth;
+  return o;
+}
+
+}  // namespace
+
+TEST(Build, TriangleOrderDoesNotChangeTheBytes) {
+  TriangleMesh mesh = sphere(40, 64);
+  const std::string inOrder = scratch("order-a.ply"), shuffled = scratch("order-b.ply");
+  writeBinaryPly(mesh, inOrder);
+  std::mt19937 rng(5);
+  std::shuffle(mesh.triangles.begin(), mesh.triangles.end(), rng);
+  for (auto& t : mesh.triangles) std::rotate(t.begin(), t.begin() + 1, t.end());
+  writeBinaryPly(mesh, shuffled);
+  // Same file name in the metadata: build both under one name.
+  const std::string a = scratch("order-a.svdag"), b = scratch("order-b.svdag");
+  const BuildReport ra = buildInMemory(optionsFor({inOrder}, a, 9));
+  std::filesystem::rename(shuffled, inOrder);
+  const BuildReport rb = buildInMemory(optionsFor({inOrder}, b, 9));
+  EXPECT_GT(ra.voxels, 10000u);
+  EXPECT_EQ(ra.voxels, rb.voxels);
+  EXPECT_EQ(bytesOf(a), bytesOf(b));
+  for (const auto& p : {inOrder, a, b}) std::filesystem::remove(p);
+}
+
+TEST(Build, VoxelSizeChoosesTheDepth) {
+  const std::string in = scratch("vs.ply"), out = scratch("vs.svdag");
+  writeBinaryPly(sphere(10, 16), in);
+  BuildOptions o = optionsFor({in}, out, 0);
+  o.voxelSize = 2.2 / 100;  // extent about 2.2: needs 100 voxels -> 128 = depth 7
+  const BuildReport r = buildInMemory(o);
+  EXPECT_EQ(r.depth, 7);
+  const SvdagFile file = SvdagFile::open(out);
+  EXPECT_DOUBLE_EQ(file.contents().transform.voxelSize, o.voxelSize);
+  std::filesystem::remove(in);
+  std::filesystem::remove(out);
+}
+
+TEST(Build, BadInputLeavesNoOutput) {
+  const std::string in = scratch("bad.off"), out = scratch("bad.svdag");
+  std::ofstream(in) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n";
+  EXPECT_THROW(buildInMemory(optionsFor({in}, out, 6)), Error);
+  EXPECT_FALSE(std::filesystem::exists(out));
+  std::filesystem::remove(in);
+}
+
+}  // namespace svodag

@@ -1,0 +1,81 @@
+#!/usr/bin/env bash
+# End to end through the command line, as a user runs it:
+#   tests/cli_test.sh SVODAG_BINARY MESH
+set -euo pipefail
+svodag=$1
+mesh=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "cli_test: FAIL: $*" >&2; exit 1; }
+
+# build, and the same build again gives the same bytes
+"$svodag" build "$mesh" -o "$work/a.svdag" --depth 8
+"$svodag" build "$mesh" -o "$work/b.svdag" --depth 8
+cmp "$work/a.svdag" "$work/b.svdag" || fail "two builds of the same mesh differ"
+ls "$work" | grep -q tmp && fail "a temporary file was left behind"
+
+# an existing output is not replaced without --force (usage error, exit 2)
+set +e
+"$svodag" build "$mesh" -o "$work/a.svdag" --depth 8 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] || fail "replacing without --force exited $code"
+grep -q -- "--force" "$work/err" || fail "the refusal does not mention --force"
+"$svodag" build "$mesh" -o "$work/a.svdag" --depth 8 --force
+
+"$svodag" verify "$work/a.svdag" | grep -q "valid" || fail "verify"
+"$svodag" info "$work/a.svdag" >"$work/info"
+grep -q "^depth       8 (256^3 voxels)" "$work/info" || fail "info shows no depth"
+[ "$(grep -c '^level' "$work/info")" -eq 7 ] || fail "info does not list 7 levels"
+
+# stats: the four encodings, OpenVDB, and a voxel count that matches info
+"$svodag" stats "$work/a.svdag" --json >"$work/stats.json"
+python3 - "$work/stats.json" "$work/info" <<'PY' || fail "stats --json"
+import json, sys
+stats = json.load(open(sys.argv[1]))
+info = dict(line.split(None, 1) for line in open(sys.argv[2]) if line.strip() and not line.startswith("level"))
+assert stats["voxels"] == int(info["voxels"]), (stats["voxels"], info["voxels"])
+for key in ["pointer_svo", "mask_pointer_svo", "breadth_first_svo", "mask_pointer_dag", "openvdb_memory", "openvdb_file"]:
+    assert stats["sizes"][key]["bytes"] > 0, key
+assert stats["sizes"]["pointer_svo"]["bytes"] > stats["sizes"]["mask_pointer_svo"]["bytes"] > stats["sizes"]["breadth_first_svo"]["bytes"]
+assert sum(l["dag_nodes"] for l in stats["levels"]) == stats["dag_nodes"]
+PY
+"$svodag" stats "$work/a.svdag" | grep -q "mask-pointer DAG" || fail "stats table"
+
+# OpenVDB round trip: same voxels, same level sections (same checksums)
+"$svodag" export --vdb "$work/a.svdag" "$work/a.vdb"
+if command -v vdb_print >/dev/null; then
+  vdb_print "$work/a.vdb" | grep -q "svodag" || fail "vdb_print does not show the grid"
+fi
+"$svodag" import --vdb "$work/a.vdb" -o "$work/back.svdag"
+"$svodag" verify "$work/back.svdag" >/dev/null
+diff <(grep -E '^(level|voxels|depth|origin|voxel size)' "$work/info") \
+     <("$svodag" info "$work/back.svdag" | grep -E '^(level|voxels|depth|origin|voxel size)') || fail "the OpenVDB round trip changed the voxels"
+
+# a corrupt file is a format error (exit 4) that names the file and the section
+cp "$work/a.svdag" "$work/bad.svdag"
+size=$(stat -c %s "$work/bad.svdag")
+printf '\x55' | dd of="$work/bad.svdag" bs=1 seek=$((size - 300)) conv=notrunc status=none
+set +e
+"$svodag" verify "$work/bad.svdag" 2>"$work/err"; code=$?
+set -e
+[ $code -eq 4 ] || fail "verify of a corrupt file exited $code"
+grep -q "bad.svdag: section .*checksum mismatch" "$work/err" || fail "unclear corruption error: $(cat "$work/err")"
+
+# truncated and missing files
+head -c 1000 "$work/a.svdag" >"$work/short.svdag"
+set +e
+"$svodag" info "$work/short.svdag" 2>"$work/err"; code=$?
+"$svodag" info "$work/missing.svdag" 2>/dev/null; code2=$?
+set -e
+[ $code -eq 4 ] && grep -q "short.svdag: .*truncated" "$work/err" || fail "truncated file: exit $code, $(cat "$work/err")"
+[ $code2 -eq 5 ] || fail "missing file exited $code2"
+
+# a malformed mesh is an input error (exit 3) naming the file and the line
+printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n' >"$work/bad.off"
+set +e
+"$svodag" build "$work/bad.off" -o "$work/x.svdag" --depth 5 2>"$work/err"; code=$?
+set -e
+[ $code -eq 3 ] || fail "bad mesh exited $code"
+grep -q "bad.off:6: face 0: vertex index 9 out of range (3 vertices)" "$work/err" || fail "unclear mesh error: $(cat "$work/err")"
+[ ! -e "$work/x.svdag" ] || fail "a failed build left an output"
+echo "cli_test: all checks passed"

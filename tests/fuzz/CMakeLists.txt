@@ -1,0 +1,64 @@
+# The .svdag reader under hostile input:
+#   svdag_corpus_rejected  every tests/corpus/svdag/bad-* file is rejected with a
+#                          svodag::Error naming the file, every valid-* accepted
+#   fuzz_svdag_reader      libFuzzer + ASan + UBSan on parseSvdag for
+#                          $SVODAG_FUZZ_SECONDS (default 60) from that corpus
+# Remake the corpus with: ninja -C build remake_svdag_corpus
+
+set(SVODAG_SVDAG_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
+
+add_executable(svdag_check_corpus check_corpus.cpp)
+target_link_libraries(svdag_check_corpus PRIVATE svodag::formats)
+add_test(NAME svdag_corpus_rejected COMMAND svdag_check_corpus ${SVODAG_SVDAG_CORPUS})
+
+# The generator of the corpus; not run by the build or the tests.
+add_executable(svdag_make_corpus make_corpus.cpp)
+target_link_libraries(svdag_make_corpus PRIVATE svodag::pipeline svodag::formats ${XXHASH_LIBRARY})
+add_custom_target(remake_svdag_corpus
+  COMMAND svdag_make_corpus ${SVODAG_SVDAG_CORPUS}
+  COMMENT "Rewriting the .svdag seed corpus in ${SVODAG_SVDAG_CORPUS}"
+  VERBATIM)
+
+# The project is built with GCC; libFuzzer needs clang, so the fuzz binary is
+# compiled here from the reader's own sources, outside the GCC targets.
+find_program(SVODAG_CLANGXX NAMES clang++ clang++-14 clang++-15 clang++-16 clang++-17 clang++-18)
+if(NOT SVODAG_CLANGXX)
+  message(STATUS "svodag: clang++ not found, skipping the fuzz_svdag_reader target and test "
+                 "(deploy/install-deps.sh installs clang and libclang-rt-14-dev)")
+  return()
+endif()
+
+set(fuzz_sources
+  ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
+  ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
+  ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+  ${PROJECT_SOURCE_DIR}/core/dag.cpp
+  ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
+)
+set(fuzz_headers
+  ${PROJECT_SOURCE_DIR}/formats/svdag.h
+  ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
+  ${PROJECT_SOURCE_DIR}/formats/file_io.h
+  ${PROJECT_SOURCE_DIR}/core/dag.h
+  ${PROJECT_SOURCE_DIR}/core/error.h
+  ${PROJECT_SOURCE_DIR}/core/morton.h
+  ${PROJECT_SOURCE_DIR}/core/voxel_set.h
+  ${PROJECT_SOURCE_DIR}/core/world.h
+)
+set(fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_svdag_reader)
+add_custom_command(
+  OUTPUT ${fuzz_binary}
+  COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
+          -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+          -I${PROJECT_SOURCE_DIR} -DSVODAG_VERSION="${PROJECT_VERSION}"
+          ${fuzz_sources} ${XXHASH_LIBRARY} -o ${fuzz_binary}
+  DEPENDS ${fuzz_sources} ${fuzz_headers}
+  COMMENT "Building the .svdag reader fuzzer with ${SVODAG_CLANGXX}"
+  VERBATIM)
+add_custom_target(svdag_fuzzer ALL DEPENDS ${fuzz_binary})
+
+add_test(NAME fuzz_svdag_reader
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh ${fuzz_binary} ${SVODAG_SVDAG_CORPUS} ${CMAKE_CURRENT_BINARY_DIR}/fuzz-artifacts)
+# The run lasts $SVODAG_FUZZ_SECONDS (read when the test runs); this bound only
+# catches a fuzzer that does not stop.
+set_tests_properties(fuzz_svdag_reader PROPERTIES TIMEOUT 3600 LABELS fuzz)

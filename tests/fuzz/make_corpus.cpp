@@ -1,0 +1,441 @@
+// Remakes the seed corpus of the .svdag reader in tests/corpus/svdag/:
+//   make_corpus <output dir>        (or: ninja -C build remake_svdag_corpus)
+//
+// It writes one small valid file with svodag's own writer, then one broken
+// variant per fault class the reader checks. Each variant is edited so that
+// exactly the intended check fails: every checksum that covers the edited
+// bytes is recomputed, unless the fault is the checksum itself. Before a file
+// is written it is parsed and the reader's message must contain the expected
+// fragment, so a change to the reader that moves a check shows up here.
+//
+// The output is deterministic; the test suite uses the committed files, not
+// this program.
+#include <xxhash.h>
+
+#include <bit>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "core/dag.h"
+#include "core/error.h"
+#include "core/svo.h"
+#include "core/voxel_set.h"
+#include "formats/svdag.h"
+#include "formats/svdag_layout.h"
+#include "pipeline/reduce.h"
+
+namespace {
+
+using namespace svodag;
+using namespace svodag::svdag;
+using Bytes = std::vector<uint8_t>;
+
+Bytes readFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot read");
+  return Bytes(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+void writeFile(const std::string& path, const Bytes& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  if (!out) throw std::runtime_error(path + ": cannot write");
+}
+
+uint64_t xxh(const uint8_t* p, size_t n) { return XXH3_64bits(p, n); }
+
+// --- byte-level access to a serialized file --------------------------------
+
+FileHeader headerOf(const Bytes& b) {
+  FileHeader h;
+  std::memcpy(&h, b.data(), sizeof h);
+  return h;
+}
+
+void putHeader(Bytes& b, const FileHeader& h) { std::memcpy(b.data(), &h, sizeof h); }
+
+SectionEntry entryOf(const Bytes& b, size_t i) {
+  SectionEntry e;
+  std::memcpy(&e, b.data() + kTableOffset + i * sizeof e, sizeof e);
+  return e;
+}
+
+void putEntry(Bytes& b, size_t i, const SectionEntry& e) {
+  std::memcpy(b.data() + kTableOffset + i * sizeof e, &e, sizeof e);
+}
+
+void sealHeader(Bytes& b) {
+  FileHeader h = headerOf(b);
+  h.headerChecksum = xxh(b.data(), offsetof(FileHeader, headerChecksum));
+  putHeader(b, h);
+}
+
+void sealTable(Bytes& b) {
+  FileHeader h = headerOf(b);
+  h.tableChecksum = xxh(b.data() + kTableOffset, size_t{h.sectionCount} * sizeof(SectionEntry));
+  putHeader(b, h);
+  sealHeader(b);
+}
+
+void sealSection(Bytes& b, size_t i) {
+  SectionEntry e = entryOf(b, i);
+  e.checksum = xxh(b.data() + e.offset, e.length);
+  putEntry(b, i, e);
+  sealTable(b);
+}
+
+// Edits applied in place, followed by the reseal that keeps them honest.
+Bytes editHeader(Bytes b, const std::function<void(FileHeader&)>& edit) {
+  FileHeader h = headerOf(b);
+  edit(h);
+  putHeader(b, h);
+  sealHeader(b);
+  return b;
+}
+
+Bytes editEntry(Bytes b, size_t i, const std::function<void(SectionEntry&)>& edit) {
+  SectionEntry e = entryOf(b, i);
+  edit(e);
+  putEntry(b, i, e);
+  sealTable(b);
+  return b;
+}
+
+template <class T>
+Bytes editItem(Bytes b, size_t section, size_t index, const std::function<void(T&)>& edit) {
+  T value;
+  std::memcpy(&value, b.data() + entryOf(b, section).offset + index * sizeof(T), sizeof value);
+  edit(value);
+  std::memcpy(b.data() + entryOf(b, section).offset + index * sizeof(T), &value, sizeof value);
+  sealSection(b, section);
+  return b;
+}
+
+// Rebuilds a whole file from section contents (as the writer lays it out),
+// for faults that change a section's size. itemCounts are taken as given.
+Bytes assemble(const FileHeader& header, std::vector<uint64_t> itemCounts, const std::vector<Bytes>& sections) {
+  FileHeader h = header;
+  h.sectionCount = static_cast<uint32_t>(sections.size());
+  std::vector<SectionEntry> table(sections.size());
+  uint64_t offset = kTableOffset + table.size() * sizeof(SectionEntry);
+  for (size_t i = 0; i < sections.size(); ++i) {
+    const bool isMeta = i + 1 == sections.size();
+    const bool isLeaf = i + 2 == sections.size();
+    offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
+    table[i] = {isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel, isMeta ? 0u : uint32_t(i), offset,
+                sections[i].size(), itemCounts[i], xxh(sections[i].data(), sections[i].size())};
+    offset += sections[i].size();
+  }
+  Bytes b(offset, 0);
+  putHeader(b, h);
+  for (size_t i = 0; i < sections.size(); ++i) {
+    putEntry(b, i, table[i]);
+    std::memcpy(b.data() + table[i].offset, sections[i].data(), sections[i].size());
+  }
+  sealTable(b);
+  return b;
+}
+
+std::vector<Bytes> sectionsOf(const Bytes& b) {
+  std::vector<Bytes> out;
+  for (size_t i = 0; i < headerOf(b).sectionCount; ++i) {
+    const SectionEntry e = entryOf(b, i);
+    out.emplace_back(b.begin() + e.offset, b.begin() + e.offset + e.length);
+  }
+  return out;
+}
+
+std::vector<uint64_t> itemCountsOf(const Bytes& b) {
+  std::vector<uint64_t> out;
+  for (size_t i = 0; i < headerOf(b).sectionCount; ++i) out.push_back(entryOf(b, i).itemCount);
+  return out;
+}
+
+// --- checking ---------------------------------------------------------------
+
+// Empty when the reader accepts the file, otherwise its message.
+std::string parseMessage(const Bytes& b, const std::string& name) {
+  std::vector<uint64_t> aligned((b.size() + 7) / 8);
+  if (!b.empty()) std::memcpy(aligned.data(), b.data(), b.size());
+  try {
+    parseSvdag(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(aligned.data()), b.size()), name);
+    return {};
+  } catch (const Error& e) {
+    return e.what();
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::cerr << "usage: make_corpus <output dir>\n";
+    return 2;
+  }
+  const std::filesystem::path dir = argv[1];
+  std::filesystem::create_directories(dir);
+
+  // Depth 5: interior levels 0, 1, 2, leaf level 3, metadata section 4.
+  // Octants 0 and 3 of the root hold the same bricks, so the DAG shares them.
+  std::vector<uint64_t> keys;
+  const uint64_t shared[] = {0, 1, 9};
+  const int bits[] = {0, 7, 42, 63};
+  for (uint64_t top : {0, 3})
+    for (uint64_t brick : shared)
+      for (int bit : bits) keys.push_back((top << 6 | brick) << 6 | uint64_t(bit));
+  for (int bit : {1, 2}) keys.push_back((uint64_t{5} << 6 | 7) << 6 | uint64_t(bit));
+  const VoxelSet set = voxelSetFromKeys(5, keys);
+  const Dag dag = reduceToDag(buildSvo(set));
+  const std::string metadata = R"({"generator":"make_corpus","purpose":"seed for the .svdag reader fuzzer"})";
+
+  const std::filesystem::path validPath = dir / "valid-small.svdag";
+  writeSvdag(validPath.string(), dag.view(), WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata);
+  const Bytes valid = readFile(validPath.string());
+  const uint32_t sectionCount = headerOf(valid).sectionCount;
+  const size_t meta = sectionCount - 1, leaf = sectionCount - 2;
+
+  // What the generator relies on below.
+  const auto& root = dag.interior[0];
+  if (sectionCount != 5 || root.size() != 4 || std::popcount(childMaskOf(root[0])) != 3 || dag.leaves.size() < 2 ||
+      dag.interior[1].size() < 2) {
+    std::cerr << "make_corpus: the DAG does not have the expected shape\n";
+    return 1;
+  }
+
+  struct Variant {
+    std::string name;
+    Bytes bytes;
+    std::string expect;  // a fragment of the reader's message; empty for a valid file
+  };
+  std::vector<Variant> variants;
+  auto add = [&](std::string name, Bytes bytes, std::string expect) {
+    variants.push_back({std::move(name), std::move(bytes), std::move(expect)});
+  };
+  auto prefix = [&](size_t n) { return Bytes(valid.begin(), valid.begin() + n); };
+
+  add("valid-small.svdag", valid, "");
+  {
+    // The shallowest grid (the root sits right above the leaves) and a deeper
+    // one with more sharing, so the fuzzer starts from several shapes.
+    const std::filesystem::path d3 = dir / "valid-depth-3.svdag";
+    writeSvdag(d3.string(), reduceToDag(buildSvo(voxelSetFromKeys(3, {0, 5, 64, 130, 200, 511}))).view(),
+               WorldTransform{{0.0, 0.0, 0.0}, 1.0}, "{}");
+    add("valid-depth-3.svdag", readFile(d3.string()), "");
+    std::vector<uint64_t> deep;
+    uint64_t x = 12345;
+    for (int i = 0; i < 300; ++i) {
+      x = x * 6364136223846793005ULL + 1442695040888963407ULL;  // a fixed LCG: the file is reproducible
+      const uint64_t key = (x >> 40) & ((uint64_t{1} << 24) - 1);
+      deep.push_back(key & ~uint64_t{0x3f000});  // repeat patterns so subtrees are shared
+    }
+    const std::filesystem::path d8 = dir / "valid-depth-8.svdag";
+    writeSvdag(d8.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
+               WorldTransform{{10.0, -20.0, 30.0}, 0.5}, R"({"source":"make_corpus","depth":8})");
+    add("valid-depth-8.svdag", readFile(d8.string()), "");
+  }
+
+  // Truncation, at every stage of the reader.
+  add("bad-empty-file.svdag", {}, "header: file is truncated: 0 bytes");
+  add("bad-truncated-in-header.svdag", prefix(40), "header: file is truncated: 40 bytes");
+  add("bad-truncated-in-table.svdag", prefix(kTableOffset + 2 * sizeof(SectionEntry) + 12),
+      "section table: file is truncated");
+  {
+    const SectionEntry e = entryOf(valid, 1);
+    add("bad-truncated-in-section.svdag", prefix(e.offset + e.length / 2), "section 1 (interior level 1): file is truncated");
+  }
+  add("bad-truncated-last-byte.svdag", prefix(valid.size() - 1), "(metadata): file is truncated");
+
+  // Magic bytes.
+  {
+    Bytes b = valid;
+    std::memcpy(b.data(), "\x7f" "ELF\x02\x01\x01\x00", 8);
+    add("bad-magic.svdag", b, "wrong magic bytes: not a .svdag file");
+  }
+  {
+    Bytes b = valid;
+    b.erase(b.begin() + 4);  // \r\n -> \n, as a text-mode transfer does
+    add("bad-magic-text-mode-crlf.svdag", b, "text-mode transfer");
+  }
+  {
+    Bytes b = valid;
+    b[0] &= 0x7f;  // a 7-bit channel
+    add("bad-magic-8th-bit-stripped.svdag", b, "text-mode transfer");
+  }
+
+  // Header fields.
+  {
+    Bytes b = valid;
+    FileHeader h = headerOf(b);
+    h.voxelSize = 0.25;  // no reseal
+    putHeader(b, h);
+    add("bad-header-checksum.svdag", b, "header: checksum mismatch");
+  }
+  add("bad-version-2.svdag", editHeader(valid, [](FileHeader& h) { h.version = 2; }), "unknown version 2");
+  add("bad-header-flags.svdag", editHeader(valid, [](FileHeader& h) { h.flags = 1; }), "unknown flags 1");
+  add("bad-depth-22.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 22; }), "depth 22 outside [3, 21]");
+  add("bad-depth-2.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 2; }), "depth 2 outside [3, 21]");
+  add("bad-voxel-size-zero.svdag", editHeader(valid, [](FileHeader& h) { h.voxelSize = 0.0; }), "world transform");
+  add("bad-origin-nan.svdag", editHeader(valid, [](FileHeader& h) { h.origin[1] = std::nan(""); }), "world transform");
+  add("bad-section-count.svdag", editHeader(valid, [](FileHeader& h) { h.sectionCount = 4; }),
+      "4 sections, depth 5 needs 5");
+  add("bad-voxel-count.svdag", editHeader(valid, [](FileHeader& h) { h.voxelCount += 1; }), "header: voxel count");
+
+  // Section table.
+  {
+    Bytes b = valid;
+    SectionEntry e = entryOf(b, meta);
+    e.itemCount += 1;  // no reseal
+    putEntry(b, meta, e);
+    add("bad-table-checksum.svdag", b, "section table: checksum mismatch");
+  }
+  {
+    Bytes b = valid;
+    const SectionEntry first = entryOf(b, 0), last = entryOf(b, meta);
+    putEntry(b, 0, last);
+    putEntry(b, meta, first);
+    sealTable(b);
+    add("bad-section-kind-order.svdag", b, "section 0 (interior level 0): kind 3 level 0 where kind 1 is expected");
+  }
+  add("bad-section-level.svdag", editEntry(valid, 2, [](SectionEntry& e) { e.level = 1; }),
+      "kind 1 level 1 where kind 1 is expected");
+  add("bad-section-misaligned.svdag", editEntry(valid, 2, [](SectionEntry& e) { e.offset += 4; }),
+      "section 2 (interior level 2): offset");
+  add("bad-section-overlap.svdag",
+      editEntry(valid, 2, [&](SectionEntry& e) { e.offset = entryOf(valid, 1).offset; }),
+      "section 2 (interior level 2): offset");
+  {
+    // A nonzero byte in the alignment padding between two sections.
+    Bytes b = valid;
+    size_t gap = 0;
+    for (size_t i = 0; i + 1 < sectionCount && gap == 0; ++i) {
+      const SectionEntry e = entryOf(b, i);
+      if (e.offset + e.length < entryOf(b, i + 1).offset) gap = e.offset + e.length;
+    }
+    if (gap == 0) {
+      std::cerr << "make_corpus: the valid file has no padding between sections\n";
+      return 1;
+    }
+    b[gap] = 0xa5;
+    add("bad-padding-not-zero.svdag", b, "padding byte " + std::to_string(gap));
+  }
+  {
+    Bytes b = valid;
+    b.insert(b.end(), 8, 0);
+    add("bad-trailing-bytes.svdag", b, "8 bytes follow the last section");
+  }
+  add("bad-section-past-end.svdag", editEntry(valid, meta, [](SectionEntry& e) { e.length += 1000; }),
+      "(metadata): file is truncated");
+  add("bad-empty-level.svdag", editEntry(valid, 1, [](SectionEntry& e) { e.length = 0; }),
+      "section 1 (interior level 1): the level is empty");
+  add("bad-empty-leaf-level.svdag", editEntry(valid, leaf, [](SectionEntry& e) { e.length = 0; }),
+      "(leaf level 3): the level is empty");
+  {
+    Bytes b = editEntry(valid, leaf, [](SectionEntry& e) { e.length -= 4; });
+    sealSection(b, leaf);
+    add("bad-leaf-level-length.svdag", b, "is not a multiple of 8");
+  }
+  {
+    Bytes b = valid;
+    b[entryOf(b, leaf).offset] ^= 0x10;  // one flipped bit, no reseal
+    add("bad-section-checksum.svdag", b, "(leaf level 3): checksum mismatch: the section is corrupt");
+  }
+  {
+    Bytes b = valid;
+    b[entryOf(b, 0).offset + 4] ^= 0x01;  // a child reference of the root
+    add("bad-section-checksum-root.svdag", b, "(interior level 0): checksum mismatch: the section is corrupt");
+  }
+  add("bad-node-count.svdag", editEntry(valid, 1, [](SectionEntry& e) { e.itemCount += 1; }),
+      "section 1 (interior level 1): holds");
+  add("bad-leaf-count.svdag", editEntry(valid, leaf, [](SectionEntry& e) { e.itemCount -= 1; }), "leaves, the section table says");
+
+  // Nodes.
+  add("bad-node-reserved-bits.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0x100; }),
+      "node 0 (word 0): reserved header bits are set");
+  add("bad-node-no-children.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w &= ~0xffu; }),
+      "node 0 (word 0) has no children");
+  add("bad-node-runs-past-end.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0xff; }),
+      "runs past the end of the level");
+  add("bad-empty-leaf.svdag", editItem<uint64_t>(valid, leaf, 1, [](uint64_t& m) { m = 0; }), "leaf 1 is empty");
+  {
+    // A second root node: the level structure is fine, the root count is not.
+    std::vector<Bytes> sections = sectionsOf(valid);
+    std::vector<uint64_t> counts = itemCountsOf(valid);
+    sections[0].insert(sections[0].end(), sections[0].begin(), sections[0].end());
+    counts[0] = 2;
+    add("bad-root-two-nodes.svdag", assemble(headerOf(valid), counts, sections), "the root level holds 2 nodes instead of 1");
+  }
+
+  // Child references.
+  add("bad-child-ref-out-of-range.svdag",
+      editItem<uint32_t>(valid, 0, 1, [&](uint32_t& r) { r = static_cast<uint32_t>(dag.interior[1].size()); }),
+      "is out of range (level 1 has");
+  add("bad-child-ref-huge.svdag", editItem<uint32_t>(valid, 0, 2, [](uint32_t& r) { r = 0xffffffffu; }),
+      "child reference 4294967295 is out of range");
+  add("bad-child-ref-mid-node.svdag", editItem<uint32_t>(valid, 0, 1, [](uint32_t& r) { r += 1; }),
+      "does not point to the start of a node of level 1");
+  add("bad-leaf-ref-out-of-range.svdag",
+      editItem<uint32_t>(valid, leaf - 1, 1, [&](uint32_t& r) { r = static_cast<uint32_t>(dag.leaves.size()); }),
+      "leaves)");
+
+  // Metadata.
+  {
+    Bytes b = valid;
+    const SectionEntry e = entryOf(b, meta);
+    std::string text = "this is not JSON";
+    text.resize(e.length, '!');
+    std::memcpy(b.data() + e.offset, text.data(), e.length);
+    sealSection(b, meta);
+    add("bad-metadata-not-json.svdag", b, "(metadata): metadata is not a JSON object");
+  }
+  {
+    Bytes b = valid;
+    const SectionEntry e = entryOf(b, meta);
+    std::string text(e.length, ' ');
+    text.front() = '[';
+    text.back() = ']';
+    std::memcpy(b.data() + e.offset, text.data(), e.length);
+    sealSection(b, meta);
+    add("bad-metadata-json-array.svdag", b, "(metadata): metadata is not a JSON object");
+  }
+  {
+    // The metadata section is empty: not a JSON document at all.
+    std::vector<Bytes> sections = sectionsOf(valid);
+    std::vector<uint64_t> counts = itemCountsOf(valid);
+    sections[meta].clear();
+    counts[meta] = 0;
+    add("bad-metadata-empty.svdag", assemble(headerOf(valid), counts, sections), "metadata is not a JSON object");
+  }
+
+  int failures = 0;
+  for (const Variant& v : variants) {
+    const std::string message = parseMessage(v.bytes, v.name);
+    const bool ok = v.expect.empty() ? message.empty()
+                                     : !message.empty() && message.find(v.expect) != std::string::npos &&
+                                           message.rfind(v.name + ": ", 0) == 0;
+    if (!ok) {
+      std::cerr << "make_corpus: " << v.name << ": expected "
+                << (v.expect.empty() ? "acceptance" : "a message containing \"" + v.expect + "\"") << ", got "
+                << (message.empty() ? "acceptance" : "\"" + message + "\"") << "\n";
+      ++failures;
+      continue;
+    }
+    writeFile((dir / v.name).string(), v.bytes);
+    std::cout << v.name << " (" << v.bytes.size() << " bytes): " << (message.empty() ? "accepted" : message) << "\n";
+  }
+  if (failures) {
+    std::cerr << "make_corpus: " << failures << " variant(s) did not fail the intended check\n";
+    return 1;
+  }
+  std::cout << "make_corpus: wrote " << variants.size() << " files to " << dir.string() << "\n";
+  return 0;
+}
