@@ -233,6 +233,9 @@ VoxelSet decodeBreadthFirstSvo(std::span<const uint8_t> bytes, int depth) {
 std::vector<uint8_t> encodeMaskPointerDag(const DagView& dag) {
   ByteWriter out;
   if (dag.interior.empty() || dag.interior[0].empty()) return out.bytes;
+  for (auto words : dag.interior)
+    if (words.size() > UINT32_MAX) throw Error(ErrorKind::Usage, "mask-pointer DAG level exceeds 2^32 words");
+  if (dag.leaves.size() > UINT32_MAX / 2) throw Error(ErrorKind::Usage, "mask-pointer DAG leaf level exceeds 2^31 leaves");
   out.put(static_cast<uint32_t>(dag.levelCount()));
   for (auto words : dag.interior) out.put(static_cast<uint32_t>(words.size()));
   out.put(static_cast<uint32_t>(dag.leaves.size() * 2));

@@ -8,11 +8,17 @@
 //                       into the buffer, 0 = no child); leaf = u64 mask
 //   mask-pointer SVO    u32 interior-node count, then per interior node an
 //                       8-bit child mask and the u32 index of its first child
-//                       (5 bytes, children contiguous); then u64 leaf masks
+//                       (5 bytes, children contiguous); nodes are numbered over
+//                       all levels in order, interior nodes first, then leaves;
+//                       then the u64 leaf masks
 //   breadth-first SVO   child masks only: u8 per interior node in
 //                       breadth-first order, then u64 leaf masks
-//   mask-pointer DAG    u32 level count, u32 word count per level, then the
-//                       levels' words exactly as in a .svdag file
+//   mask-pointer DAG    u32 level count, u32 word count per level (the leaf
+//                       level counts 2 words per leaf), then the levels' words
+//                       exactly as in a .svdag file
+//
+// The decoders are for round trips of these comparison encodings: they reject
+// truncated or out-of-range data but are not validators like the .svdag reader.
 #include <cstdint>
 #include <span>
 #include <string>

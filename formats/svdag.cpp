@@ -50,6 +50,9 @@ bool isNodeStart(const NodeStarts& starts, uint64_t word) { return starts[word >
 }  // namespace
 
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name) {
+  // Sections are read in place as u32 and u64 arrays.
+  if (reinterpret_cast<uintptr_t>(bytes.data()) % kSectionAlignment != 0)
+    throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
   if (bytes.size() < sizeof(FileHeader))
     fail(name, "header", "file is truncated: " + std::to_string(bytes.size()) + " bytes, the header alone needs " +
                              std::to_string(sizeof(FileHeader)));
@@ -60,11 +63,13 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     fail(name, "header", textMode ? "wrong magic bytes: the file was altered by a text-mode transfer (line endings or 8th bit)"
                                   : "wrong magic bytes: not a .svdag file");
   }
-  if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
-    fail(name, "header", "checksum mismatch: the header is corrupt");
+  // The version comes before the checksum: a later version may lay out its
+  // header differently, and "unknown version" is the useful message then.
   if (header.version != kVersion)
     fail(name, "header", "unknown version " + std::to_string(header.version) + " (this reader knows version " +
                              std::to_string(kVersion) + ")");
+  if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
+    fail(name, "header", "checksum mismatch: the header is corrupt");
   if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
   if (header.depth < uint32_t(kMinDepth) || header.depth > uint32_t(kMaxDepth))
     fail(name, "header", "depth " + std::to_string(header.depth) + " outside [" + std::to_string(kMinDepth) + ", " +
@@ -104,11 +109,13 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     if (expectedOffset > bytes.size()) fail(name, where, "file is truncated before the section starts");
     for (uint64_t at = previousEnd; at < expectedOffset; ++at)
       if (bytes[at] != 0) fail(name, where, "padding byte " + std::to_string(at) + " before the section is not zero");
-    if (e.offset > bytes.size() || e.length > bytes.size() - e.offset)
-      fail(name, where, "file is truncated: the section spans bytes " + std::to_string(e.offset) + " to " +
-                            std::to_string(e.offset + e.length) + " of a " + std::to_string(bytes.size()) + "-byte file");
+    if (e.length > bytes.size() - e.offset)
+      fail(name, where, "file is truncated: the section of " + std::to_string(e.length) + " bytes starts at byte " +
+                            std::to_string(e.offset) + " of a " + std::to_string(bytes.size()) + "-byte file");
     if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
     const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel ? 8 : 1;
+    if (expectedKind == kMetadata && e.itemCount != e.length)
+      fail(name, where, "item count " + std::to_string(e.itemCount) + " differs from the length " + std::to_string(e.length));
     if (e.length % unit != 0) fail(name, where, "length " + std::to_string(e.length) + " is not a multiple of " + std::to_string(unit));
     auto section = bytes.subspan(e.offset, e.length);
     if (checksum(section) != e.checksum) fail(name, where, "checksum mismatch: the section is corrupt");

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <mutex>
+#include <fcntl.h>
 #include <unistd.h>
 
 #include "core/error.h"
@@ -61,7 +62,15 @@ void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const st
   checkCanonical(voxels, "OpenVDB export");
   const std::string temporary = path + ".tmp-" + std::to_string(::getpid());
   writeGrid(makeMaskGrid(voxels, transform, gridName), temporary);
+  // OpenVDB writes through a stream; flush its bytes to disk before the rename.
+  const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
+  const bool flushed = fd >= 0 && ::fsync(fd) == 0;
+  if (fd >= 0) ::close(fd);
   std::error_code ec;
+  if (!flushed) {
+    std::filesystem::remove(temporary, ec);
+    throw Error(ErrorKind::Io, path + ": cannot flush the written grid to disk");
+  }
   std::filesystem::rename(temporary, path, ec);
   if (ec) {
     std::filesystem::remove(temporary, ec);

@@ -49,7 +49,8 @@ uint64_t writeVoxels(const std::string& output, const VoxelSet& voxels, const Wo
   return std::filesystem::file_size(output);
 }
 
-// Only what determines the voxels goes in: the same build gives the same bytes.
+// No times, hosts or absolute paths: the same inputs (by file name and size)
+// and parameters give the same bytes.
 std::string buildMetadata(const BuildOptions& options, int depth, const WorldTransform& transform, uint64_t triangles,
                           uint64_t voxels) {
   const nlohmann::json meta = {
