@@ -45,12 +45,10 @@ class BrickMap {
  private:
   static constexpr uint64_t kEmpty = ~uint64_t{0};  // not a brick key: keys use at most 57 bits
 
-  static uint64_t mix(uint64_t k) {
-    k ^= k >> 31;
-    k *= 0x7fb5d329728ea185ULL;
-    k ^= k >> 27;
-    return k;
-  }
+  // The Morton key's low bits themselves: bricks near in space land in
+  // nearby slots, so a triangle's writes stay in a few cache lines. Mixing in
+  // a little of the high bits keeps far-apart regions from piling up.
+  static uint64_t mix(uint64_t k) { return k ^ (k >> 29); }
 
   Brick& find(uint64_t key) {
     if ((count_ + 1) * 2 > slots_.size()) grow();
