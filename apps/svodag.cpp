@@ -88,6 +88,8 @@ int main(int argc, char** argv) {
   buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
   auto* depthOpt = buildCmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")->check(CLI::Range(3, 21));
   buildCmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
+  buildCmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
+  buildCmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
   buildCmd->add_flag("-f,--force", force, "replace the output if it exists");
 
   std::string path;
@@ -129,10 +131,13 @@ int main(int argc, char** argv) {
     if (*buildCmd) {
       refuseToReplace(build.output, force);
       const BuildReport r = buildInMemory(build);
-      std::fprintf(stderr, "%s: %llu triangles -> %llu voxels at depth %d, %llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s\n",
+      std::fprintf(stderr,
+                   "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided exactly), "
+                   "%llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s\n",
                    build.output.c_str(), static_cast<unsigned long long>(r.triangles), static_cast<unsigned long long>(r.voxels),
-                   r.depth, static_cast<unsigned long long>(r.svoNodes), static_cast<unsigned long long>(r.dagNodes),
-                   static_cast<unsigned long long>(r.fileBytes), r.seconds);
+                   r.depth, build.mode.c_str(), build.fill.c_str(), static_cast<unsigned long long>(r.exactTests),
+                   static_cast<unsigned long long>(r.candidatePairs), static_cast<unsigned long long>(r.svoNodes),
+                   static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds);
       return 0;
     }
     if (*infoCmd) return runInfo(path);

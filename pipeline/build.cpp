@@ -57,7 +57,7 @@ std::string buildMetadata(const BuildOptions& options, int depth, const WorldTra
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
       {"sources", describeSources(options.inputs)},
-      {"parameters", {{"depth", depth}, {"mode", "conservative"}, {"voxel_size", transform.voxelSize}}},
+      {"parameters", {{"depth", depth}, {"mode", options.mode}, {"fill", options.fill}, {"voxel_size", transform.voxelSize}}},
       {"statistics", {{"triangles", triangles}, {"voxels", voxels}}},
   };
   return meta.dump();
@@ -82,12 +82,15 @@ BuildReport buildInMemory(const BuildOptions& options) {
     transform = fitGrid(bounds, depth, sceneName);
   }
 
-  const VoxelSet voxels = voxelizeConservative(scene, transform, depth);
+  VoxelizeStats voxelizeStats;
+  const VoxelSet voxels = voxelizeMesh(scene, transform, depth, parseMode(options.mode), parseFill(options.fill), &voxelizeStats);
   if (voxels.bricks.empty()) throw Error(ErrorKind::Input, sceneName + ": no voxels (the mesh lies outside the grid)");
   BuildReport report;
   report.triangles = scene.triangles.size();
   report.voxels = voxels.voxelCount();
   report.depth = depth;
+  report.candidatePairs = voxelizeStats.candidatePairs;
+  report.exactTests = voxelizeStats.exactTests;
   report.fileBytes = writeVoxels(options.output, voxels, transform,
                                  buildMetadata(options, depth, transform, report.triangles, report.voxels), &report);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -12,6 +12,8 @@ struct BuildOptions {
   std::string output;
   int depth = 0;           // 0: derive from voxelSize
   double voxelSize = 0.0;  // 0: fit the grid to the bounds at `depth`
+  std::string mode = "conservative";  // see pipeline/voxelize.h
+  std::string fill = "surface";
 };
 
 struct BuildReport {
@@ -20,6 +22,8 @@ struct BuildReport {
   uint64_t svoNodes = 0;
   uint64_t dagNodes = 0;
   uint64_t fileBytes = 0;
+  uint64_t candidatePairs = 0;
+  uint64_t exactTests = 0;
   int depth = 0;
   double seconds = 0.0;
 };

@@ -5,9 +5,33 @@
 #include <cmath>
 
 #include "core/error.h"
-#include "pipeline/brick_map.h"
+#include "pipeline/exact_predicates.h"
 
 namespace svodag {
+
+std::string modeName(VoxelMode mode) {
+  switch (mode) {
+    case VoxelMode::Conservative: return "conservative";
+    case VoxelMode::Thin: return "thin";
+    case VoxelMode::Sample: return "sample";
+    case VoxelMode::Exact: return "exact";
+  }
+  return "?";
+}
+
+VoxelMode parseMode(const std::string& name) {
+  for (VoxelMode m : {VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample, VoxelMode::Exact})
+    if (modeName(m) == name) return m;
+  throw Error(ErrorKind::Usage, "--mode " + name + ": expected conservative, thin, sample or exact");
+}
+
+std::string fillName(Fill fill) { return fill == Fill::Solid ? "solid" : "surface"; }
+
+Fill parseFill(const std::string& name) {
+  if (name == "solid") return Fill::Solid;
+  if (name == "surface") return Fill::Surface;
+  throw Error(ErrorKind::Usage, "--fill " + name + ": expected surface or solid");
+}
 
 WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name) {
   if (depth < kMinDepth || depth > kMaxDepth)
@@ -32,105 +56,410 @@ int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string&
 
 namespace {
 
+// Far above the rounding error of the few operations each test does
+// (about 1e-15 relative), far below any geometric feature.
+constexpr double kTolerance = 1e-12;
+
 Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
 Vec3 cross(const Vec3& a, const Vec3& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-double sign(double v) { return v > 0 ? 1.0 : v < 0 ? -1.0 : 0.0; }
+enum class Decision { Out, In, Maybe };
 
-// Edge functions of a triangle projected onto the plane of axes (a, b), for
-// the unit square at (pa, pb) (Schwarz and Seidel 2010, "Fast parallel
-// surface and solid voxelization on GPUs", section 3.1). The square touches
-// the projection iff every edge function is >= 0. With orientation 0 (the
-// triangle is perpendicular to the plane) every test passes, which is right:
-// those edge axes are then parallel to the triangle's normal.
-struct ProjectedEdges {
-  double na[3], nb[3], d[3];
+Decision both(Decision a, Decision b) {
+  if (a == Decision::Out || b == Decision::Out) return Decision::Out;
+  if (a == Decision::Maybe || b == Decision::Maybe) return Decision::Maybe;
+  return Decision::In;
+}
 
-  ProjectedEdges(const Vec3 v[3], int a, int b, double orientation) {
+Decision decide(double value, double error) {
+  return value > error ? Decision::In : value < -error ? Decision::Out : Decision::Maybe;
+}
+
+// The exact sign of the triangle normal's component along `axis`: the
+// orientation of the triangle projected onto the other two axes.
+int exactNormalSign(const Vec3 v[3], int axis) {
+  const int a = (axis + 1) % 3, b = (axis + 2) % 3;
+  const double p = (v[1][a] - v[0][a]) * (v[2][b] - v[0][b]), q = (v[1][b] - v[0][b]) * (v[2][a] - v[0][a]);
+  const double det = p - q;
+  if (std::abs(det) > kTolerance * (std::abs(p) + std::abs(q))) return det > 0 ? 1 : -1;
+  return exactOrientation2d(v[0][a], v[0][b], v[1][a], v[1][b], v[2][a], v[2][b]);
+}
+
+// Edge functions of the triangle projected onto axes (a, b) for unit squares
+// (Schwarz and Seidel 2010, 3.1): the square at (pa, pb) touches the
+// projection iff all three are >= 0. `orientation` is the exact sign of the
+// normal along the third axis; 0 (the triangle stands on the plane) passes
+// every square, which is right: those edge axes are then parallel to the normal.
+struct SquareTest {
+  double na[3], nb[3], d[3], scale[3];
+  bool always;
+
+  SquareTest(const Vec3 v[3], int a, int b, int orientation) : always(orientation == 0) {
     for (int i = 0; i < 3; ++i) {
       const Vec3 e = sub(v[(i + 1) % 3], v[i]);
       na[i] = -e[b] * orientation;
       nb[i] = e[a] * orientation;
       d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]) + std::max(0.0, na[i]) + std::max(0.0, nb[i]);
+      scale[i] = std::abs(na[i]) * (std::abs(v[i][a]) + 1) + std::abs(nb[i]) * (std::abs(v[i][b]) + 1);
     }
   }
-  bool touches(double pa, double pb) const {
-    return na[0] * pa + nb[0] * pb + d[0] >= 0 && na[1] * pa + nb[1] * pb + d[1] >= 0 && na[2] * pa + nb[2] * pb + d[2] >= 0;
+  Decision at(double pa, double pb) const {
+    if (always) return Decision::In;
+    Decision result = Decision::In;
+    for (int i = 0; i < 3; ++i) {
+      const double value = na[i] * pa + nb[i] * pb + d[i];
+      const double error = kTolerance * (scale[i] + std::abs(na[i] * pa) + std::abs(nb[i] * pb));
+      result = both(result, decide(value, error));
+      if (result == Decision::Out) break;
+    }
+    return result;
   }
 };
 
-struct VoxelRange {
+// Does the triangle's plane pass through the closed cube at `cell`? The
+// plane meets the cube iff n.(corner - v0) takes both signs (or 0) over its
+// corners. `normalError` bounds the rounding in the computed normal.
+struct PlaneTest {
+  Vec3 n, v0, normalError;
+  double minOffset = 0, maxOffset = 0;
+
+  PlaneTest(const Vec3 v[3], const Vec3& normal) : n(normal), v0(v[0]) {
+    const Vec3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]);
+    for (int k = 0; k < 3; ++k) {
+      const int a = (k + 1) % 3, b = (k + 2) % 3;
+      normalError[k] = std::abs(n[k]) + std::abs(e1[a] * e2[b]) + std::abs(e1[b] * e2[a]);
+      minOffset += std::min(0.0, n[k]);
+      maxOffset += std::max(0.0, n[k]);
+    }
+  }
+  Decision at(const int64_t cell[3]) const {
+    double base = 0, error = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double offset = double(cell[k]) - v0[k];
+      base += n[k] * offset;
+      error += normalError[k] * (std::abs(offset) + 1);
+    }
+    error *= kTolerance;
+    const double low = base + minOffset, high = base + maxOffset;
+    if (low > error || high < -error) return Decision::Out;
+    if (low < -error && high > error) return Decision::In;
+    return Decision::Maybe;
+  }
+};
+
+struct CellRange {
   int64_t lo[3], hi[3];
   bool empty() const { return lo[0] > hi[0] || lo[1] > hi[1] || lo[2] > hi[2]; }
 };
 
-// Voxels whose closed cube meets the triangle's bounding box: a coordinate
-// exactly on a grid plane k touches the voxels k-1 and k.
-VoxelRange touchedRange(const Vec3 v[3], int64_t gridSize) {
-  VoxelRange r;
+// Cells whose closed cube meets the triangle's bounding box (exact: a
+// coordinate exactly on the grid plane k touches cells k-1 and k).
+CellRange touchedCells(const Vec3 v[3], int64_t gridSize) {
+  CellRange r;
   for (int a = 0; a < 3; ++a) {
-    const double lo = std::min({v[0][a], v[1][a], v[2][a]});
-    const double hi = std::max({v[0][a], v[1][a], v[2][a]});
-    r.lo[a] = std::max<int64_t>(0, int64_t(std::ceil(lo)) - 1);
-    r.hi[a] = std::min<int64_t>(gridSize - 1, int64_t(std::floor(hi)));
+    const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
+    r.lo[a] = std::max<int64_t>(0, int64_t(std::max(-1.0, std::ceil(lo))) - 1);
+    r.hi[a] = std::min<int64_t>(gridSize - 1, int64_t(std::min(double(gridSize), std::floor(hi))));
   }
   return r;
 }
 
-void voxelizeTriangle(const Vec3 v[3], int64_t gridSize, BrickMap& out) {
-  // Far outside the grid (or NaN, which readers reject): nothing to do.
+bool outsideGrid(const Vec3 v[3], int64_t gridSize) {
   for (int a = 0; a < 3; ++a) {
     const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
-    if (!(hi >= 0) || !(lo <= double(gridSize))) return;
+    if (!(hi >= 0) || !(lo <= double(gridSize))) return true;
   }
-  const VoxelRange range = touchedRange(v, gridSize);
+  return false;
+}
+
+int dominantAxis(const Vec3& n) {
+  const double x = std::abs(n[0]), y = std::abs(n[1]), z = std::abs(n[2]);
+  return x >= y && x >= z ? 0 : y >= z ? 1 : 2;
+}
+
+// Cells whose centre k + 1/2 lies in [lo, hi], clamped to the grid.
+int64_t firstCentre(double lo) { return int64_t(std::max(0.0, std::ceil(lo - 0.5))); }
+int64_t lastCentre(double hi, int64_t gridSize) {
+  return int64_t(std::min(double(gridSize - 1), std::floor(hi - 0.5)));
+}
+
+// The cell a plane height t falls in along an axis; a height exactly on a
+// grid plane goes to the cell behind the face (opposite its normal).
+int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
+  t = std::clamp(t, -2.0, double(gridSize) + 2);  // far outside stays outside, without overflow
+  const double k = std::floor(t);
+  return int64_t(k) - (t == k && normalSign > 0 ? 1 : 0);
+}
+
+}  // namespace
+
+Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
+    : transform_(transform), depth_(depth), gridSize_(int64_t{1} << depth), mode_(mode), fill_(fill) {
+  if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
+  if (!transform.isValid()) throw Error(ErrorKind::Usage, "the world transform is not valid");
+}
+
+void Voxelizer::add(std::span<const Triangle> triangles) {
+  Vec3 v[3];
+  for (const Triangle& t : triangles) {
+    // Division, not multiplication by the inverse: one rounding per coordinate.
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) v[k][a] = (t.v[k][a] - transform_.origin[a]) / transform_.voxelSize;
+    addInVoxelUnits(v);
+  }
+}
+
+void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
+  ++stats_.triangles;
+  if (outsideGrid(v, gridSize_)) return;
+  if (fill_ == Fill::Solid) return collectCrossings(v);
+  switch (mode_) {
+    case VoxelMode::Conservative: return conservative(v, false);
+    case VoxelMode::Exact: return conservative(v, true);
+    case VoxelMode::Thin: return thin(v);
+    case VoxelMode::Sample: return sample(v);
+  }
+}
+
+void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
+  const CellRange range = touchedCells(v, gridSize_);
   if (range.empty()) return;
+  auto exact = [&](const int64_t cell[3]) {
+    ++stats_.exactTests;
+    if (exactTriangleTouchesCell(v[0], v[1], v[2], {cell[0], cell[1], cell[2]})) bricks_.set(cell[0], cell[1], cell[2]);
+  };
+  const int sign[3] = {exactNormalSign(v, 0), exactNormalSign(v, 1), exactNormalSign(v, 2)};
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
-  if (n[0] == 0 && n[1] == 0 && n[2] == 0) {
-    // Zero area: a segment or a point. The full separating-axis test.
-    for (int64_t x = range.lo[0]; x <= range.hi[0]; ++x)
-      for (int64_t y = range.lo[1]; y <= range.hi[1]; ++y)
-        for (int64_t z = range.lo[2]; z <= range.hi[2]; ++z)
-          if (triangleTouchesVoxel(v[0], v[1], v[2], {x, y, z})) out.set(x, y, z);
+  const int c = dominantAxis(n);
+  if ((sign[0] == 0 && sign[1] == 0 && sign[2] == 0) || n[c] == 0) {
+    // Zero area (a segment or a point): walk the slabs along the segment's
+    // longest axis; each slab's piece of the segment bounds its cells.
+    Vec3 lo = v[0], hi = v[0];
+    for (int k = 1; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[k][a]), hi[a] = std::max(hi[a], v[k][a]);
+    int longest = 0;
+    for (int a = 1; a < 3; ++a)
+      if (hi[a] - lo[a] > hi[longest] - lo[longest]) longest = a;
+    // The segment's extreme points along the longest axis.
+    const Vec3* p = &v[0];
+    const Vec3* q = &v[0];
+    for (int k = 1; k < 3; ++k) {
+      if (v[k][longest] < (*p)[longest]) p = &v[k];
+      if (v[k][longest] > (*q)[longest]) q = &v[k];
+    }
+    const Vec3 d = sub(*q, *p);
+    int64_t cell[3];
+    for (int64_t k = range.lo[longest]; k <= range.hi[longest]; ++k) {
+      double t0 = 0, t1 = 1;
+      if (d[longest] != 0) {
+        t0 = std::clamp((double(k) - (*p)[longest]) / d[longest], 0.0, 1.0);
+        t1 = std::clamp((double(k + 1) - (*p)[longest]) / d[longest], 0.0, 1.0);
+      }
+      int64_t lo2[3], hi2[3];
+      for (int a = 0; a < 3; ++a) {
+        const double x0 = (*p)[a] + d[a] * t0, x1 = (*p)[a] + d[a] * t1;
+        const double margin = 1e-9 * (1 + std::abs(x0) + std::abs(x1));
+        lo2[a] = std::max(range.lo[a], int64_t(std::ceil(std::min(x0, x1) - margin)) - 1);
+        hi2[a] = std::min(range.hi[a], int64_t(std::floor(std::max(x0, x1) + margin)));
+      }
+      lo2[longest] = hi2[longest] = k;
+      for (cell[0] = lo2[0]; cell[0] <= hi2[0]; ++cell[0])
+        for (cell[1] = lo2[1]; cell[1] <= hi2[1]; ++cell[1])
+          for (cell[2] = lo2[2]; cell[2] <= hi2[2]; ++cell[2]) exact(cell);
+    }
     return;
   }
   // Walk columns along the axis c where the normal is largest: the plane
-  // gives each column's span along c directly.
-  const int c = std::abs(n[0]) >= std::abs(n[1]) && std::abs(n[0]) >= std::abs(n[2]) ? 0 : std::abs(n[1]) >= std::abs(n[2]) ? 1 : 2;
+  // bounds each column's cells along c, the projection onto (a, b) decides
+  // the column, the other two projections and the plane decide each cell.
   const int a = (c + 1) % 3, b = (c + 2) % 3;
-  const ProjectedEdges columnTest(v, a, b, sign(n[c]));
-  const ProjectedEdges testBC(v, b, c, sign(n[a]));
-  const ProjectedEdges testCA(v, c, a, sign(n[b]));
+  const SquareTest columnTest(v, a, b, sign[c]);
+  const SquareTest testBC(v, b, c, sign[a]);
+  const SquareTest testCA(v, c, a, sign[b]);
+  const PlaneTest plane(v, n);
   const double planeOffset = dot(n, v[0]);
+  const double margin = exactOnly ? 1.0 : 1e-9;  // widening of each column's span along c
   int64_t cell[3];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
     for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
-      if (!columnTest.touches(double(pa), double(pb))) continue;
-      // The plane's height along c at the four corners of the column.
+      const Decision column = exactOnly ? Decision::Maybe : columnTest.at(double(pa), double(pb));
+      if (column == Decision::Out) continue;
       double lo = INFINITY, hi = -INFINITY;
       for (int corner = 0; corner < 4; ++corner) {
-        const double ca = double(pa + (corner & 1)), cb = double(pb + (corner >> 1));
-        const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
+        const double t = (planeOffset - n[a] * double(pa + (corner & 1)) - n[b] * double(pb + (corner >> 1))) / n[c];
         lo = std::min(lo, t);
         hi = std::max(hi, t);
       }
-      const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::ceil(lo)) - 1);
-      const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::floor(hi)));
+      const double widen = margin * (1 + std::abs(lo) + std::abs(hi));
+      const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
+      const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       cell[a] = pa;
       cell[b] = pb;
       for (int64_t pc = first; pc <= last; ++pc) {
-        if (!testBC.touches(double(pb), double(pc)) || !testCA.touches(double(pc), double(pa))) continue;
         cell[c] = pc;
-        out.set(cell[0], cell[1], cell[2]);
+        ++stats_.candidatePairs;
+        if (exactOnly) {
+          exact(cell);
+          continue;
+        }
+        Decision d = both(column, plane.at(cell));
+        if (d != Decision::Out) d = both(d, testBC.at(double(pb), double(pc)));
+        if (d != Decision::Out) d = both(d, testCA.at(double(pc), double(pa)));
+        if (d == Decision::In) bricks_.set(cell[0], cell[1], cell[2]);
+        else if (d == Decision::Maybe) exact(cell);
       }
     }
   }
 }
 
-}  // namespace
+void Voxelizer::thin(const Vec3 v[3]) {
+  const CellRange range = touchedCells(v, gridSize_);
+  if (range.empty()) return;
+  const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
+  const int c = dominantAxis(n);
+  if (n[c] == 0) return;  // zero area: no surface to separate
+  const int a = (c + 1) % 3, b = (c + 2) % 3;
+  const double orientation = n[c] > 0 ? 1.0 : -1.0;
+  // The projected triangle against each column's diamond |x - cx| + |y - cy| <= 1/2
+  // (separating axes: the three edge normals and the diamond's two).
+  double na[3], nb[3], d[3], uLo = INFINITY, uHi = -INFINITY, wLo = INFINITY, wHi = -INFINITY;
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 e = sub(v[(i + 1) % 3], v[i]);
+    na[i] = -e[b] * orientation;
+    nb[i] = e[a] * orientation;
+    d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]) + 0.5 * std::max(std::abs(na[i]), std::abs(nb[i]));
+    uLo = std::min(uLo, v[i][a] + v[i][b]), uHi = std::max(uHi, v[i][a] + v[i][b]);
+    wLo = std::min(wLo, v[i][a] - v[i][b]), wHi = std::max(wHi, v[i][a] - v[i][b]);
+  }
+  const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
+  const double planeOffset = dot(n, v[0]);
+  int64_t cell[3];
+  for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
+    for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
+      const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
+      if (ca + cb + 0.5 < uLo || ca + cb - 0.5 > uHi || ca - cb + 0.5 < wLo || ca - cb - 0.5 > wHi) continue;
+      if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
+      const double t = std::clamp((planeOffset - n[a] * ca - n[b] * cb) / n[c], cLo, cHi);
+      const int64_t pc = cellOfHeight(t, n[c] > 0 ? 1 : -1, gridSize_);
+      if (pc < 0 || pc >= gridSize_) continue;
+      cell[a] = pa, cell[b] = pb, cell[c] = pc;
+      ++stats_.candidatePairs;
+      bricks_.set(cell[0], cell[1], cell[2]);
+    }
+  }
+}
+
+void Voxelizer::sample(const Vec3 v[3]) {
+  const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
+  const double planeOffset = dot(n, v[0]);
+  int64_t cell[3];
+  for (int c = 0; c < 3; ++c) {
+    if (n[c] == 0) continue;  // the rays along c run parallel to the triangle
+    const int a = (c + 1) % 3, b = (c + 2) % 3;
+    const double orientation = n[c] > 0 ? 1.0 : -1.0;
+    double na[3], nb[3], d[3];
+    for (int i = 0; i < 3; ++i) {
+      const Vec3 e = sub(v[(i + 1) % 3], v[i]);
+      na[i] = -e[b] * orientation;
+      nb[i] = e[a] * orientation;
+      d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]);
+    }
+    // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
+    const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
+    const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
+    for (int64_t pa = first(a); pa <= last(a); ++pa)
+      for (int64_t pb = first(b); pb <= last(b); ++pb) {
+        const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
+        if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
+        const int64_t pc = cellOfHeight((planeOffset - n[a] * ca - n[b] * cb) / n[c], n[c] > 0 ? 1 : -1, gridSize_);
+        if (pc < 0 || pc >= gridSize_) continue;
+        cell[a] = pa, cell[b] = pb, cell[c] = pc;
+        ++stats_.candidatePairs;
+        bricks_.set(cell[0], cell[1], cell[2]);
+      }
+  }
+}
+
+void Voxelizer::collectCrossings(const Vec3 v[3]) {
+  // Rays along z through voxel centres. A centre exactly on an edge or vertex
+  // counts for exactly one of the triangles sharing it (top-left rule on the
+  // projection made counter-clockwise), so a closed mesh gives each ray an
+  // even number of crossings.
+  const int sign = exactNormalSign(v, 2);
+  if (sign == 0) return;
+  const Vec3* p[3] = {&v[0], sign > 0 ? &v[1] : &v[2], sign > 0 ? &v[2] : &v[1]};
+  const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
+  const double planeOffset = dot(n, v[0]);
+  auto ownsEdge = [](const Vec3& from, const Vec3& to) {
+    const double dx = to[0] - from[0], dy = to[1] - from[1];
+    return dy < 0 || (dy == 0 && dx < 0);  // left edges and top edges
+  };
+  bool owns[3];
+  for (int i = 0; i < 3; ++i) owns[i] = ownsEdge(*p[i], *p[(i + 1) % 3]);
+  const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
+  const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
+  for (int64_t x = first(0); x <= last(0); ++x)
+    for (int64_t y = first(1); y <= last(1); ++y) {
+      const double cx = double(x) + 0.5, cy = double(y) + 0.5;
+      bool inside = true;
+      for (int i = 0; i < 3 && inside; ++i) {
+        const Vec3& s = *p[i];
+        const Vec3& t = *p[(i + 1) % 3];
+        const double l = (t[0] - s[0]) * (cy - s[1]), r = (t[1] - s[1]) * (cx - s[0]);
+        const double det = l - r;
+        const int side = std::abs(det) > kTolerance * (std::abs(l) + std::abs(r)) ? (det > 0 ? 1 : -1)
+                                                                                  : exactOrientation2d(s[0], s[1], t[0], t[1], cx, cy);
+        inside = side > 0 || (side == 0 && owns[i]);
+      }
+      if (!inside) continue;
+      crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), (planeOffset - n[0] * cx - n[1] * cy) / n[2]});
+      ++stats_.crossings;
+    }
+}
+
+void Voxelizer::fillSolid() {
+  std::sort(crossings_.begin(), crossings_.end(), [](const Crossing& l, const Crossing& r) {
+    return l.column != r.column ? l.column < r.column : l.z < r.z;
+  });
+  // Centres z + 1/2 in [enter, leave) of each pair of crossings are inside.
+  for (size_t i = 0; i + 1 < crossings_.size();) {
+    if (crossings_[i].column != crossings_[i + 1].column) {
+      ++i;  // an odd crossing: the mesh is open along this ray; skip it
+      continue;
+    }
+    const int64_t x = int64_t(crossings_[i].column / uint64_t(gridSize_)), y = int64_t(crossings_[i].column % uint64_t(gridSize_));
+    const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), 0.0, double(gridSize_)));
+    const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), 0.0, double(gridSize_)));
+    for (int64_t z = from; z < to; ++z) bricks_.set(x, y, z);
+    i += 2;
+  }
+  crossings_.clear();
+  crossings_.shrink_to_fit();
+}
+
+VoxelSet Voxelizer::finish() {
+  if (fill_ == Fill::Solid) fillSolid();
+  VoxelSet set;
+  set.depth = depth_;
+  set.bricks = bricks_.takeSorted();
+  return set;
+}
+
+VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth, VoxelMode mode, Fill fill,
+                      VoxelizeStats* stats) {
+  Voxelizer voxelizer(transform, depth, mode, fill);
+  std::vector<Triangle> batch;
+  for (const auto& t : mesh.triangles) {
+    batch.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
+    if (batch.size() == 4096) voxelizer.add(batch), batch.clear();
+  }
+  voxelizer.add(batch);
+  if (stats) *stats = voxelizer.stats();
+  return voxelizer.finish();
+}
 
 bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const std::array<int64_t, 3>& cell) {
   const Vec3 centre = {double(cell[0]) + 0.5, double(cell[1]) + 0.5, double(cell[2]) + 0.5};
@@ -149,21 +478,6 @@ bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const 
       if (separates(cross(e[i], axis))) return false;
   }
   return !separates(cross(e[0], e[1]));
-}
-
-VoxelSet voxelizeConservative(const TriangleMesh& mesh, const WorldTransform& transform, int depth) {
-  const int64_t gridSize = int64_t{1} << depth;
-  BrickMap bricks(mesh.triangles.size());
-  for (const auto& t : mesh.triangles) {
-    Vec3 v[3];
-    for (int k = 0; k < 3; ++k)
-      for (int axis = 0; axis < 3; ++axis) v[k][axis] = (mesh.vertices[t[k]][axis] - transform.origin[axis]) / transform.voxelSize;
-    voxelizeTriangle(v, gridSize, bricks);
-  }
-  VoxelSet set;
-  set.depth = depth;
-  set.bricks = bricks.takeSorted();
-  return set;
 }
 
 }  // namespace svodag

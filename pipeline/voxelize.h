@@ -1,30 +1,93 @@
 #pragma once
-// Triangles -> voxels. Conservative surface voxelization: a voxel is set when
-// its closed cube touches the triangle (26-separating). Runs in double
-// precision in voxel units.
+// Triangles -> voxels, in double precision in voxel units (docs/robustness.md
+// states the rules). Modes:
+//   conservative  every voxel whose closed cube touches the triangle
+//                 (26-separating); fast path with an error bound, ambiguous
+//                 triangle/voxel pairs decided by exact predicates, so it
+//                 agrees with `exact` voxel for voxel
+//   thin          one voxel per column along the triangle's dominant axis
+//                 (6-separating, Schwarz and Seidel 2010)
+//   sample        the seed's method: rays along the three axes through voxel
+//                 centres; a voxel is set where a ray crosses the triangle
+//   exact         the oracle: CGAL's exact triangle/cube test on every candidate
+// Fill::Solid sets the voxels whose centre lies inside the closed mesh
+// (parity along z scanlines through voxel centres) instead of the surface.
 #include <array>
+#include <span>
+#include <string>
 
 #include "core/voxel_set.h"
 #include "core/world.h"
 #include "formats/mesh/mesh.h"
+#include "formats/mesh/triangle_stream.h"
+#include "pipeline/brick_map.h"
 
 namespace svodag {
 
 using Vec3 = std::array<double, 3>;
 
+enum class VoxelMode { Conservative, Thin, Sample, Exact };
+enum class Fill { Surface, Solid };
+
+std::string modeName(VoxelMode mode);
+VoxelMode parseMode(const std::string& name);  // throws Error (Usage)
+std::string fillName(Fill fill);
+Fill parseFill(const std::string& name);
+
 // A cubic grid of 2^depth voxels per axis whose corner is the bounds' minimum
 // and whose edge is the bounds' largest extent.
 WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name);
 
-// The grid for a given voxel size: the smallest depth (>= kMinDepth) whose
-// grid holds the bounds; throws when that exceeds kMaxDepth.
+// The smallest depth (>= kMinDepth) whose grid at this voxel size holds the
+// bounds; throws when that exceeds kMaxDepth.
 int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string& name);
 
-VoxelSet voxelizeConservative(const TriangleMesh& mesh, const WorldTransform& transform, int depth);
+struct VoxelizeStats {
+  uint64_t triangles = 0;
+  uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred
+  uint64_t exactTests = 0;      // pairs sent to the exact predicate
+  uint64_t crossings = 0;       // solid fill: scanline crossings
+};
 
-// The separating-axis test of a triangle (in voxel units) against the closed
-// unit cube at integer corner `cell`: 13 axes, zero axes skipped, so it is
-// also right for degenerate triangles. The reference for the fast path.
+class Voxelizer {
+ public:
+  Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill = Fill::Surface);
+
+  // Triangles in world coordinates.
+  void add(std::span<const Triangle> triangles);
+  // One triangle already in voxel units.
+  void addInVoxelUnits(const Vec3 v[3]);
+
+  VoxelSet finish();
+  const VoxelizeStats& stats() const { return stats_; }
+
+ private:
+  void conservative(const Vec3 v[3], bool exactOnly);
+  void thin(const Vec3 v[3]);
+  void sample(const Vec3 v[3]);
+  void collectCrossings(const Vec3 v[3]);
+  void fillSolid();
+
+  WorldTransform transform_;
+  int depth_;
+  int64_t gridSize_;
+  VoxelMode mode_;
+  Fill fill_;
+  BrickMap bricks_;
+  struct Crossing {
+    uint64_t column;  // x * gridSize + y
+    double z;
+  };
+  std::vector<Crossing> crossings_;
+  VoxelizeStats stats_;
+};
+
+// Convenience for whole meshes in memory.
+VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth,
+                      VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface, VoxelizeStats* stats = nullptr);
+
+// The separating-axis test in double precision (13 axes, zero axes skipped):
+// a plain reference for tests; not exact near ties.
 bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const std::array<int64_t, 3>& cell);
 
 }  // namespace svodag

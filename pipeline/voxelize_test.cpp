@@ -42,14 +42,14 @@ TEST(Voxelize, MatchesTheSeparatingAxisReferenceOnRandomTriangles) {
       return v;
     };
     const TriangleMesh mesh = oneTriangle(vertex(), vertex(), vertex());
-    EXPECT_EQ(voxelizeConservative(mesh, kUnitGrid, 3), bruteForce(mesh, 3)) << "triangle " << i;
+    EXPECT_EQ(voxelizeMesh(mesh, kUnitGrid, 3), bruteForce(mesh, 3)) << "triangle " << i;
   }
 }
 
 TEST(Voxelize, AxisAlignedFaceOnAGridPlaneTouchesBothSides) {
   // z = 4 exactly: the closed cubes of layers 3 and 4 both touch it.
   const TriangleMesh mesh = oneTriangle({1, 1, 4}, {3, 1, 4}, {1, 3, 4});
-  const VoxelSet set = voxelizeConservative(mesh, kUnitGrid, 3);
+  const VoxelSet set = voxelizeMesh(mesh, kUnitGrid, 3);
   EXPECT_EQ(set, bruteForce(mesh, 3));
   for (uint64_t key : voxelKeys(set)) {
     const VoxelCoord c = mortonDecode(key);
@@ -61,9 +61,9 @@ TEST(Voxelize, AxisAlignedFaceOnAGridPlaneTouchesBothSides) {
 
 TEST(Voxelize, DegenerateTrianglesStillTouchTheirVoxels) {
   const TriangleMesh point = oneTriangle({2.5, 2.5, 2.5}, {2.5, 2.5, 2.5}, {2.5, 2.5, 2.5});
-  EXPECT_EQ(voxelizeConservative(point, kUnitGrid, 3).voxelCount(), 1u);
+  EXPECT_EQ(voxelizeMesh(point, kUnitGrid, 3).voxelCount(), 1u);
   const TriangleMesh segment = oneTriangle({0.5, 0.5, 0.5}, {6.5, 6.5, 6.5}, {3.5, 3.5, 3.5});
-  const VoxelSet set = voxelizeConservative(segment, kUnitGrid, 3);
+  const VoxelSet set = voxelizeMesh(segment, kUnitGrid, 3);
   EXPECT_EQ(set, bruteForce(segment, 3));
   // The 7 diagonal cells, and at each of the corners (k, k, k), k = 1..6, the 6 other cells meeting there.
   EXPECT_EQ(set.voxelCount(), 7u + 6u * 6u);
@@ -71,7 +71,7 @@ TEST(Voxelize, DegenerateTrianglesStillTouchTheirVoxels) {
 
 TEST(Voxelize, GeometryOutsideTheGridIsClipped) {
   const TriangleMesh mesh = oneTriangle({-5, -5, 1.5}, {20, -5, 1.5}, {-5, 20, 1.5});
-  const VoxelSet set = voxelizeConservative(mesh, kUnitGrid, 3);
+  const VoxelSet set = voxelizeMesh(mesh, kUnitGrid, 3);
   EXPECT_EQ(set, bruteForce(mesh, 3));
   EXPECT_EQ(set.voxelCount(), 64u);  // the whole z = 1 layer
 }

@@ -9,6 +9,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::formats GTest::gtest_main)
 include(GoogleTest)

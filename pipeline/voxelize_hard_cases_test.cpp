@@ -1,0 +1,267 @@
+// The hard cases of docs/robustness.md: ties on faces, edges and corners,
+// degenerate triangles, far-from-origin coordinates, and the randomized
+// comparison of `conservative` against the exact oracle.
+#include <gtest/gtest.h>
+
+#include <deque>
+#include <random>
+
+#include "pipeline/exact_predicates.h"
+#include "pipeline/voxelize.h"
+#include "tests/support/meshes.h"
+
+namespace svodag {
+
+namespace {
+
+const WorldTransform kUnitGrid{{0, 0, 0}, 1.0};
+
+TriangleMesh oneTriangle(Vec3 a, Vec3 b, Vec3 c) { return {{a, b, c}, {{0, 1, 2}}}; }
+
+// The exact oracle on every cell of the triangle's bounding box, directly.
+std::vector<uint64_t> oracle(const Vec3 v[3], int depth, uint64_t& pairs) {
+  const int64_t n = int64_t{1} << depth;
+  std::vector<uint64_t> keys;
+  int64_t lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = std::max<int64_t>(0, int64_t(std::ceil(std::min({v[0][a], v[1][a], v[2][a]}))) - 1);
+    hi[a] = std::min<int64_t>(n - 1, int64_t(std::floor(std::max({v[0][a], v[1][a], v[2][a]}))));
+  }
+  for (int64_t x = lo[0]; x <= hi[0]; ++x)
+    for (int64_t y = lo[1]; y <= hi[1]; ++y)
+      for (int64_t z = lo[2]; z <= hi[2]; ++z) {
+        ++pairs;
+        if (exactTriangleTouchesCell(v[0], v[1], v[2], {x, y, z})) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+      }
+  std::sort(keys.begin(), keys.end());
+  return keys;
+}
+
+// Triangles biased toward what breaks voxelizers: vertices on grid planes,
+// corners and edges, slivers, needles, repeated and collinear vertices.
+Vec3 hardTriangle(std::mt19937_64& rng, int kind, double size, Vec3 out[3]) {
+  std::uniform_real_distribution<double> u(0.0, size);
+  std::uniform_int_distribution<int> cellOf(0, int(size));
+  auto random = [&] { return Vec3{u(rng), u(rng), u(rng)}; };
+  auto lattice = [&](double step) {
+    return Vec3{std::round(u(rng) / step) * step, std::round(u(rng) / step) * step, std::round(u(rng) / step) * step};
+  };
+  switch (kind % 9) {
+    case 0:  // generic
+      out[0] = random(), out[1] = random(), out[2] = random();
+      break;
+    case 1:  // vertices on voxel corners
+      out[0] = lattice(1), out[1] = lattice(1), out[2] = lattice(1);
+      break;
+    case 2:  // vertices on half-voxel lattice: edges along voxel faces and edges
+      out[0] = lattice(0.5), out[1] = lattice(0.5), out[2] = lattice(0.5);
+      break;
+    case 3: {  // axis-aligned, exactly on a grid plane
+      const int axis = kind / 9 % 3;
+      const double plane = double(cellOf(rng));
+      for (int k = 0; k < 3; ++k) out[k] = random(), out[k][axis] = plane;
+      break;
+    }
+    case 4: {  // sliver: the third vertex a hair off the first edge (area down to 1e-12)
+      out[0] = random(), out[1] = random();
+      const double t = std::uniform_real_distribution<double>(0, 1)(rng);
+      const double eps = std::pow(10.0, -std::uniform_int_distribution<int>(6, 12)(rng));
+      for (int a = 0; a < 3; ++a) out[2][a] = out[0][a] + t * (out[1][a] - out[0][a]) + (a == 0 ? eps : 0);
+      break;
+    }
+    case 5: {  // needle: two vertices almost the same
+      out[0] = random(), out[1] = random(), out[2] = out[1];
+      out[2][1] += 1e-12;
+      break;
+    }
+    case 6:  // repeated vertices: a segment, or a point
+      out[0] = lattice(0.5), out[1] = kind % 2 ? random() : out[0], out[2] = out[0];
+      break;
+    case 7: {  // collinear vertices on a lattice line
+      const Vec3 p = lattice(1), q = lattice(1);
+      for (int a = 0; a < 3; ++a) out[0][a] = p[a], out[1][a] = q[a], out[2][a] = p[a] + 0.5 * (q[a] - p[a]);
+      break;
+    }
+    default: {  // touching the grid boundary, or spanning the whole grid
+      out[0] = {0, u(rng), u(rng)}, out[1] = {size, 0, u(rng)}, out[2] = {u(rng), size, size};
+      break;
+    }
+  }
+  return out[0];
+}
+
+std::vector<uint64_t> keysOf(const VoxelSet& set) { return voxelKeys(set); }
+
+}  // namespace
+
+TEST(HardCases, ConservativeAgreesWithTheExactOracleOnAMillionPairs) {
+  std::mt19937_64 rng(2026);
+  const int depth = 4;
+  uint64_t pairs = 0, disagreements = 0, exactTests = 0, triangles = 0;
+  for (int i = 0; pairs < 1'000'000; ++i) {
+    Vec3 v[3];
+    hardTriangle(rng, i, 16.0, v);
+    Voxelizer voxelizer(kUnitGrid, depth, VoxelMode::Conservative);
+    voxelizer.addInVoxelUnits(v);
+    exactTests += voxelizer.stats().exactTests;
+    const std::vector<uint64_t> fast = keysOf(voxelizer.finish());
+    const std::vector<uint64_t> exact = oracle(v, depth, pairs);
+    ++triangles;
+    if (fast != exact) {
+      ++disagreements;
+      ADD_FAILURE() << "triangle " << i << " (kind " << i % 9 << "): " << fast.size() << " voxels, oracle " << exact.size()
+                    << " at (" << v[0][0] << "," << v[0][1] << "," << v[0][2] << ") (" << v[1][0] << "," << v[1][1] << ","
+                    << v[1][2] << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
+      if (disagreements > 5) break;
+    }
+  }
+  EXPECT_EQ(disagreements, 0u);
+  EXPECT_GE(pairs, 1'000'000u);
+  EXPECT_GT(exactTests, 0u);  // the hard cases do reach the exact fallback
+  std::printf("%llu triangles, %llu triangle/voxel pairs, %llu sent to the exact test, 0 disagreements\n",
+              (unsigned long long)triangles, (unsigned long long)pairs, (unsigned long long)exactTests);
+}
+
+TEST(HardCases, ExactModeIsTheOracle) {
+  std::mt19937_64 rng(7);
+  for (int i = 0; i < 300; ++i) {
+    Vec3 v[3];
+    hardTriangle(rng, i, 8.0, v);
+    uint64_t pairs = 0;
+    EXPECT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 3, VoxelMode::Exact)), oracle(v, 3, pairs)) << i;
+  }
+}
+
+TEST(HardCases, TriangleAlongAVoxelEdgeTouchesAllFourCells) {
+  // The segment x = 2, y = 3 (a voxel edge), z from 1.5 to 2.5, as a degenerate triangle.
+  const VoxelSet set = voxelizeMesh(oneTriangle({2, 3, 1.5}, {2, 3, 2.5}, {2, 3, 2}), kUnitGrid, 3);
+  EXPECT_EQ(set.voxelCount(), 4u * 2u);
+  // A vertex exactly on a voxel corner touches the eight cells around it.
+  EXPECT_EQ(voxelizeMesh(oneTriangle({4, 4, 4}, {4, 4, 4}, {4, 4, 4}), kUnitGrid, 3).voxelCount(), 8u);
+}
+
+TEST(HardCases, SliverOfAreaOneTrillionthStillTouchesItsCells) {
+  const Vec3 a{0.25, 0.25, 0.25}, b{7.75, 6.5, 5.25};
+  Vec3 c{0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])};
+  c[2] += 1e-12;
+  const VoxelSet sliver = voxelizeMesh(oneTriangle(a, b, c), kUnitGrid, 3);
+  const VoxelSet segment = voxelizeMesh(oneTriangle(a, b, b), kUnitGrid, 3);
+  EXPECT_GT(segment.voxelCount(), 7u);
+  for (uint64_t key : voxelKeys(segment)) EXPECT_TRUE(std::binary_search(voxelKeys(sliver).begin(), voxelKeys(sliver).end(), key));
+}
+
+TEST(HardCases, GridBoundaryAndWholeGridTriangles) {
+  // A face on the grid's outer plane x = 0 touches only the cells x = 0 inside the grid:
+  // the (y, z) cells with y + z <= 8, that is 8 + 8 + 7 + 6 + 5 + 4 + 3 + 2.
+  EXPECT_EQ(voxelizeMesh(oneTriangle({0, 0, 0}, {0, 8, 0}, {0, 0, 8}), kUnitGrid, 3).voxelCount(), 43u);
+  // The far plane x = 8: the cells x = 7 only.
+  EXPECT_EQ(voxelizeMesh(oneTriangle({8, 0, 0}, {8, 8, 0}, {8, 0, 8}), kUnitGrid, 3).voxelCount(), 43u);
+  // A triangle far larger than the grid cuts it as its plane does.
+  const VoxelSet big = voxelizeMesh(oneTriangle({-1e6, -1e6, 4}, {1e6, -1e6, 4}, {0, 1e6, 4}), kUnitGrid, 3);
+  EXPECT_EQ(big.voxelCount(), 2u * 64u);
+}
+
+TEST(HardCases, FarFromTheOriginGivesTheSameVoxels) {
+  // Millimetre detail (voxel 1/1024 m) in projected coordinates. float32 vertices
+  // and whole-voxel moves are exact in double, so the voxels must be identical.
+  TriangleMesh scan = testing::sphere({0.1, 0.2, 0.05}, 0.07, 30, 50);
+  for (auto& v : scan.vertices)
+    for (double& c : v) c = double(float(c));
+  const double voxel = 1.0 / 1024;
+  const WorldTransform near{{0.0, 0.0, -0.125}, voxel};
+  TriangleMesh moved = scan;
+  const Vec3 shift{500000.0, 5000000.0, 0.0};
+  for (auto& v : moved.vertices)
+    for (int a = 0; a < 3; ++a) v[a] += shift[a];
+  const WorldTransform far{{near.origin[0] + shift[0], near.origin[1] + shift[1], near.origin[2] + shift[2]}, voxel};
+  for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample}) {
+    const VoxelSet a = voxelizeMesh(scan, near, 8, mode), b = voxelizeMesh(moved, far, 8, mode);
+    EXPECT_GT(a.voxelCount(), 1000u);
+    EXPECT_EQ(a, b) << modeName(mode);
+  }
+}
+
+TEST(HardCases, SolidCubeOfNVoxelsHasExactlyNCubed) {
+  for (double offset : {0.0, 0.5}) {  // faces on grid planes, then faces through voxel centres
+    const double o = 3 + offset;
+    const TriangleMesh cube = testing::box({o, o, o}, {o + 10, o + 10, o + 10});
+    for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Thin})
+      EXPECT_EQ(voxelizeMesh(cube, kUnitGrid, 5, mode, Fill::Solid).voxelCount(), 1000u) << "offset " << offset;
+  }
+}
+
+TEST(HardCases, SolidFillOfASphereMatchesItsVolume) {
+  const TriangleMesh ball = testing::sphere({32.3, 31.7, 32.1}, 20, 60, 90);
+  const VoxelSet solid = voxelizeMesh(ball, kUnitGrid, 6, VoxelMode::Conservative, Fill::Solid);
+  const double volume = 4.0 / 3.0 * M_PI * 20 * 20 * 20;  // bumps average out to within a few percent
+  EXPECT_NEAR(double(solid.voxelCount()), volume, 0.05 * volume);
+  // No holes: every voxel strictly inside a smaller ball is set.
+  const auto keys = voxelKeys(solid);
+  for (int x = 20; x < 44; ++x)
+    for (int y = 20; y < 44; ++y)
+      for (int z = 20; z < 44; ++z) {
+        const double dx = x + 0.5 - 32.3, dy = y + 0.5 - 31.7, dz = z + 0.5 - 32.1;
+        if (dx * dx + dy * dy + dz * dz < 17.0 * 17.0)
+          ASSERT_TRUE(std::binary_search(keys.begin(), keys.end(), mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})));
+      }
+}
+
+namespace {
+
+// Cells reachable from `start` through 6-connected steps that avoid the set.
+bool reaches6Connected(const VoxelSet& set, VoxelCoord start, VoxelCoord goal) {
+  const int64_t n = int64_t{1} << set.depth;
+  std::vector<uint8_t> blocked(size_t(n * n * n), 0), seen(size_t(n * n * n), 0);
+  for (uint64_t key : voxelKeys(set)) {
+    const VoxelCoord c = mortonDecode(key);
+    blocked[(c.x * n + c.y) * n + c.z] = 1;
+  }
+  std::deque<VoxelCoord> queue{start};
+  seen[(start.x * n + start.y) * n + start.z] = 1;
+  while (!queue.empty()) {
+    const VoxelCoord c = queue.front();
+    queue.pop_front();
+    if (c == goal) return true;
+    const int step[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+    for (const auto& s : step) {
+      const int64_t x = c.x + s[0], y = c.y + s[1], z = c.z + s[2];
+      if (x < 0 || y < 0 || z < 0 || x >= n || y >= n || z >= n) continue;
+      const size_t i = size_t((x * n + y) * n + z);
+      if (blocked[i] || seen[i]) continue;
+      seen[i] = 1;
+      queue.push_back({uint32_t(x), uint32_t(y), uint32_t(z)});
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+TEST(HardCases, ThinSurfacesLeaveNoGapsForSixConnectedPaths) {
+  // Two triangles sharing an edge, a tilted plane that crosses the whole grid.
+  TriangleMesh quad;
+  quad.vertices = {{-1, -1, 3.3}, {17, -1, 9.1}, {17, 17, 12.7}, {-1, 17, 6.2}};
+  quad.triangles = {{0, 1, 2}, {0, 2, 3}};
+  const VoxelSet thin = voxelizeMesh(quad, kUnitGrid, 4, VoxelMode::Thin);
+  EXPECT_FALSE(reaches6Connected(thin, {0, 0, 0}, {15, 15, 15}));
+  EXPECT_LT(thin.voxelCount(), voxelizeMesh(quad, kUnitGrid, 4, VoxelMode::Conservative).voxelCount());
+  // A closed bumpy sphere: the outside never reaches the centre.
+  const VoxelSet shell = voxelizeMesh(testing::sphere({16.2, 15.9, 16.4}, 11, 24, 36), kUnitGrid, 5, VoxelMode::Thin);
+  EXPECT_FALSE(reaches6Connected(shell, {0, 0, 0}, {16, 16, 16}));
+}
+
+TEST(HardCases, SampleVoxelsTouchTheirTriangle) {
+  std::mt19937_64 rng(3);
+  for (int i = 0; i < 200; ++i) {
+    Vec3 v[3];
+    hardTriangle(rng, i, 8.0, v);
+    const TriangleMesh mesh = oneTriangle(v[0], v[1], v[2]);
+    const auto conservative = keysOf(voxelizeMesh(mesh, kUnitGrid, 3, VoxelMode::Conservative));
+    for (uint64_t key : keysOf(voxelizeMesh(mesh, kUnitGrid, 3, VoxelMode::Sample)))
+      EXPECT_TRUE(std::binary_search(conservative.begin(), conservative.end(), key)) << "triangle " << i;
+  }
+  // A triangle between voxel centres is missed by sampling: the documented cost of the mode.
+  EXPECT_EQ(voxelizeMesh(oneTriangle({1.1, 1.1, 1.2}, {1.4, 1.1, 1.3}, {1.1, 1.4, 1.4}), kUnitGrid, 3, VoxelMode::Sample).voxelCount(), 0u);
+}
+
+}  // namespace svodag
