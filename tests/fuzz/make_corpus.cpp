@@ -354,6 +354,8 @@ int main(int argc, char** argv) {
     b[entryOf(b, 0).offset + 4] ^= 0x01;  // a child reference of the root
     add("bad-section-checksum-root.svdag", b, "(interior level 0): checksum mismatch: the section is corrupt");
   }
+  add("bad-metadata-item-count.svdag", editEntry(valid, meta, [](SectionEntry& e) { e.itemCount += 1; }),
+      "(metadata): item count");
   add("bad-node-count.svdag", editEntry(valid, 1, [](SectionEntry& e) { e.itemCount += 1; }),
       "section 1 (interior level 1): holds");
   add("bad-leaf-count.svdag", editEntry(valid, leaf, [](SectionEntry& e) { e.itemCount -= 1; }), "leaves, the section table says");
