@@ -90,6 +90,7 @@ int main(int argc, char** argv) {
   buildCmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
   buildCmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
   buildCmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
+  buildCmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
   buildCmd->add_flag("-f,--force", force, "replace the output if it exists");
 
   std::string path;

@@ -1,8 +1,16 @@
+# CGAL sits in a target of its own: it compiles with -frounding-math, which
+# must not slow down the rest of the pipeline.
+add_library(svodag_exact STATIC exact_predicates.cpp)
+set_target_properties(svodag_exact PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_include_directories(svodag_exact PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(svodag_exact PRIVATE CGAL::CGAL)
+
 add_library(svodag_pipeline
   build.cpp
-  exact_predicates.cpp
   reduce.cpp
   voxelize.cpp
 )
 add_library(svodag::pipeline ALIAS svodag_pipeline)
-target_link_libraries(svodag_pipeline PUBLIC svodag::formats PRIVATE CGAL::CGAL ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)
+target_link_libraries(svodag_pipeline
+  PUBLIC svodag::formats
+  PRIVATE svodag_exact Threads::Threads ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)

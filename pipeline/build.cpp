@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
@@ -83,7 +84,8 @@ BuildReport buildInMemory(const BuildOptions& options) {
   }
 
   VoxelizeStats voxelizeStats;
-  const VoxelSet voxels = voxelizeMesh(scene, transform, depth, parseMode(options.mode), parseFill(options.fill), &voxelizeStats);
+  const VoxelSet voxels = voxelizeMesh(scene, transform, depth, parseMode(options.mode), parseFill(options.fill), &voxelizeStats,
+                                        options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency())));
   if (voxels.bricks.empty()) throw Error(ErrorKind::Input, sceneName + ": no voxels (the mesh lies outside the grid)");
   BuildReport report;
   report.triangles = scene.triangles.size();

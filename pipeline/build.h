@@ -14,6 +14,7 @@ struct BuildOptions {
   double voxelSize = 0.0;  // 0: fit the grid to the bounds at `depth`
   std::string mode = "conservative";  // see pipeline/voxelize.h
   std::string fill = "surface";
+  int threads = 0;  // 0: one per core
 };
 
 struct BuildReport {

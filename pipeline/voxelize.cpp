@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <exception>
+#include <mutex>
+#include <thread>
 
 #include "core/error.h"
 #include "pipeline/exact_predicates.h"
@@ -448,17 +451,77 @@ VoxelSet Voxelizer::finish() {
   return set;
 }
 
-VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth, VoxelMode mode, Fill fill,
-                      VoxelizeStats* stats) {
-  Voxelizer voxelizer(transform, depth, mode, fill);
-  std::vector<Triangle> batch;
-  for (const auto& t : mesh.triangles) {
-    batch.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
-    if (batch.size() == 4096) voxelizer.add(batch), batch.clear();
+VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats* total) {
+  if (total) *total = {};
+  for (Voxelizer& share : shares) {
+    if (total) {
+      total->triangles += share.stats_.triangles;
+      total->candidatePairs += share.stats_.candidatePairs;
+      total->exactTests += share.stats_.exactTests;
+      total->crossings += share.stats_.crossings;
+    }
   }
-  voxelizer.add(batch);
-  if (stats) *stats = voxelizer.stats();
-  return voxelizer.finish();
+  if (shares.empty()) throw Error(ErrorKind::Internal, "finishTogether: no voxelizers");
+  Voxelizer& first = shares.front();
+  if (first.fill_ == Fill::Solid) {
+    // Parity needs every crossing of a ray in one place.
+    for (size_t i = 1; i < shares.size(); ++i) {
+      first.crossings_.insert(first.crossings_.end(), shares[i].crossings_.begin(), shares[i].crossings_.end());
+      shares[i].crossings_.clear();
+      shares[i].crossings_.shrink_to_fit();
+    }
+    return first.finish();
+  }
+  // Each share's bricks are sorted: merge the runs, then OR the duplicates.
+  VoxelSet set = first.finish();
+  for (size_t i = 1; i < shares.size(); ++i) {
+    const VoxelSet more = shares[i].finish();
+    const size_t middle = set.bricks.size();
+    set.bricks.insert(set.bricks.end(), more.bricks.begin(), more.bricks.end());
+    std::inplace_merge(set.bricks.begin(), set.bricks.begin() + middle, set.bricks.end(),
+                       [](const Brick& a, const Brick& b) { return a.key < b.key; });
+    canonicalize(set.bricks);  // sorted already: only merges equal keys
+  }
+  return set;
+}
+
+VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth, VoxelMode mode, Fill fill,
+                      VoxelizeStats* stats, int threads) {
+  threads = std::max(1, threads);
+  std::vector<Voxelizer> shares;
+  for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
+  // Contiguous shares keep each thread's triangles (and so its bricks) local.
+  auto work = [&](int share) {
+    const size_t begin = mesh.triangles.size() * share / threads, end = mesh.triangles.size() * (share + 1) / threads;
+    std::vector<Triangle> batch;
+    for (size_t i = begin; i < end; ++i) {
+      const auto& t = mesh.triangles[i];
+      batch.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
+      if (batch.size() == 4096) shares[share].add(batch), batch.clear();
+    }
+    shares[share].add(batch);
+  };
+  std::vector<std::thread> pool;
+  std::exception_ptr failure;
+  std::mutex failureLock;
+  for (int i = 1; i < threads; ++i)
+    pool.emplace_back([&, i] {
+      try {
+        work(i);
+      } catch (...) {
+        std::lock_guard lock(failureLock);
+        failure = std::current_exception();
+      }
+    });
+  try {
+    work(0);
+  } catch (...) {
+    std::lock_guard lock(failureLock);
+    failure = std::current_exception();
+  }
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  return Voxelizer::finishTogether(shares, stats);
 }
 
 bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const std::array<int64_t, 3>& cell) {

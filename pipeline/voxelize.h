@@ -61,6 +61,10 @@ class Voxelizer {
   VoxelSet finish();
   const VoxelizeStats& stats() const { return stats_; }
 
+  // Finishes voxelizers that each took a share of the same triangles (one
+  // per thread): the union of their voxels, solid fill over all crossings.
+  static VoxelSet finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats* total);
+
  private:
   void conservative(const Vec3 v[3], bool exactOnly);
   void thin(const Vec3 v[3]);
@@ -82,9 +86,11 @@ class Voxelizer {
   VoxelizeStats stats_;
 };
 
-// Convenience for whole meshes in memory.
+// Convenience for whole meshes in memory, on `threads` threads; the voxels
+// do not depend on the thread count.
 VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth,
-                      VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface, VoxelizeStats* stats = nullptr);
+                      VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface, VoxelizeStats* stats = nullptr,
+                      int threads = 1);
 
 // The separating-axis test in double precision (13 axes, zero axes skipped):
 // a plain reference for tests; not exact near ties.

@@ -147,7 +147,8 @@ TEST(HardCases, SliverOfAreaOneTrillionthStillTouchesItsCells) {
   const VoxelSet sliver = voxelizeMesh(oneTriangle(a, b, c), kUnitGrid, 3);
   const VoxelSet segment = voxelizeMesh(oneTriangle(a, b, b), kUnitGrid, 3);
   EXPECT_GT(segment.voxelCount(), 7u);
-  for (uint64_t key : voxelKeys(segment)) EXPECT_TRUE(std::binary_search(voxelKeys(sliver).begin(), voxelKeys(sliver).end(), key));
+  const std::vector<uint64_t> sliverKeys = voxelKeys(sliver);
+  for (uint64_t key : voxelKeys(segment)) EXPECT_TRUE(std::binary_search(sliverKeys.begin(), sliverKeys.end(), key));
 }
 
 TEST(HardCases, GridBoundaryAndWholeGridTriangles) {

@@ -1,0 +1,53 @@
+#pragma once
+// Triangles in batches, in double precision, without the whole face list in
+// memory. Every mesh reader is a TriangleStream; the build reads a stream
+// twice (once for the bounds, once to voxelize) by opening it again.
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace svodag {
+
+using Point3 = std::array<double, 3>;
+
+struct Triangle {
+  Point3 v[3];
+};
+
+struct ReadOptions {
+  // Drop triangles with a bad index or a NaN/infinite vertex instead of
+  // failing; the count is in skippedTriangles().
+  bool skipBad = false;
+  // Vertices beyond this many bytes go to a memory-mapped temporary file.
+  uint64_t vertexMemoryBudget = uint64_t{1} << 30;
+  // Where such temporary files go (default: the system temporary directory).
+  std::string temporaryDirectory;
+};
+
+class TriangleStream {
+ public:
+  virtual ~TriangleStream() = default;
+
+  // Appends up to `max` triangles to `out` (which it clears first); returns
+  // the number appended, 0 at the end of the stream. Throws svodag::Error
+  // (Input) naming the file and the place on malformed input.
+  virtual size_t next(std::vector<Triangle>& out, size_t max) = 0;
+
+  // Triangles dropped so far under skipBad.
+  virtual uint64_t skippedTriangles() const = 0;
+
+  const std::string& path() const { return path_; }
+
+ protected:
+  explicit TriangleStream(std::string path) : path_(std::move(path)) {}
+
+ private:
+  std::string path_;
+};
+
+// Opens a mesh by its extension: .ply, .obj, .stl, .off, .drc.
+std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options = {});
+
+}  // namespace svodag
