@@ -1,1 +1,6 @@
-# benchmarks: see bench/sizes
+# Benchmarks print tables; their results are kept in docs/ (see each run.sh).
+add_executable(voxelize_bench voxelize/voxelize_bench.cpp)
+target_link_libraries(voxelize_bench PRIVATE svodag::pipeline svodag::formats OpenVDB::openvdb)
+
+add_executable(accuracy_bench accuracy/accuracy_bench.cpp)
+target_link_libraries(accuracy_bench PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json)

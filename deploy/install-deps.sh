@@ -12,6 +12,7 @@ packages=(
   libopenimageio-dev openimageio-tools libopencv-core-dev
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
   python3 time                      # time: /usr/bin/time -v for peak memory in bench/
+  python3-matplotlib                # plots of the benchmarks in docs/
 )
 
 missing=()

@@ -19,8 +19,10 @@ class BrickMap {
     slots_.assign(capacity, Brick{kEmpty, 0});
   }
 
-  void set(int64_t x, int64_t y, int64_t z) {
-    const uint64_t key = mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)});
+  void set(int64_t x, int64_t y, int64_t z) { setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})); }
+
+  // The voxel with this Morton key.
+  void setKey(uint64_t key) {
     const uint64_t brick = brickKeyOfVoxel(key);
     if (brick != lastKey_) {
       lastSlot_ = &find(brick);

@@ -109,6 +109,35 @@ struct SquareTest {
       scale[i] = std::abs(na[i]) * (std::abs(v[i][a]) + 1) + std::abs(nb[i]) * (std::abs(v[i][b]) + 1);
     }
   }
+  // The three edge functions along a line of squares where one coordinate
+  // is fixed (`fixFirst`: pa fixed, pb varies; otherwise pb fixed, pa varies):
+  // value = base + slope * t, with its error bound split the same way.
+  struct Line {
+    double base[3], slope[3], errorBase[3], errorSlope[3];
+    bool always;
+    Decision at(double t) const {
+      if (always) return Decision::In;
+      Decision result = Decision::In;
+      for (int i = 0; i < 3; ++i) {
+        result = both(result, decide(base[i] + slope[i] * t, errorBase[i] + errorSlope[i] * std::abs(t)));
+        if (result == Decision::Out) break;
+      }
+      return result;
+    }
+  };
+  Line fix(bool fixFirst, double value) const {
+    Line line{};
+    line.always = always;
+    for (int i = 0; i < 3; ++i) {
+      const double fixedCoefficient = fixFirst ? na[i] : nb[i], freeCoefficient = fixFirst ? nb[i] : na[i];
+      line.base[i] = fixedCoefficient * value + d[i];
+      line.slope[i] = freeCoefficient;
+      line.errorBase[i] = kTolerance * (scale[i] + std::abs(fixedCoefficient * value));
+      line.errorSlope[i] = kTolerance * std::abs(freeCoefficient);
+    }
+    return line;
+  }
+
   Decision at(double pa, double pb) const {
     if (always) return Decision::In;
     Decision result = Decision::In;
@@ -138,6 +167,30 @@ struct PlaneTest {
       maxOffset += std::max(0.0, n[k]);
     }
   }
+  // The plane test along the column of cells at `cell` (the coordinate c is ignored).
+  struct Column {
+    double base, slope, offsetC, error, errorC, minOffset, maxOffset;
+    Decision at(int64_t pc) const {
+      const double offset = double(pc) - offsetC;
+      const double value = base + slope * offset;
+      const double e = kTolerance * (error + errorC * (std::abs(offset) + 1));
+      const double low = value + minOffset, high = value + maxOffset;
+      if (low > e || high < -e) return Decision::Out;
+      if (low < -e && high > e) return Decision::In;
+      return Decision::Maybe;
+    }
+  };
+  Column column(const int64_t cell[3], int c) const {
+    Column col{0, n[c], v0[c], 0, normalError[c], minOffset, maxOffset};
+    for (int k = 0; k < 3; ++k) {
+      if (k == c) continue;
+      const double offset = double(cell[k]) - v0[k];
+      col.base += n[k] * offset;
+      col.error += normalError[k] * (std::abs(offset) + 1);
+    }
+    return col;
+  }
+
   Decision at(const int64_t cell[3]) const {
     double base = 0, error = 0;
     for (int k = 0; k < 3; ++k) {
@@ -301,18 +354,26 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       cell[a] = pa;
       cell[b] = pb;
+      stats_.candidatePairs += uint64_t(std::max<int64_t>(0, last - first + 1));
+      if (exactOnly) {
+        for (int64_t pc = first; pc <= last; ++pc) cell[c] = pc, exact(cell);
+        continue;
+      }
+      // Along the column only pc varies: fix everything else once.
+      const PlaneTest::Column planeColumn = plane.column(cell, c);
+      const SquareTest::Line lineBC = testBC.fix(true, double(pb));
+      const SquareTest::Line lineCA = testCA.fix(false, double(pa));
+      const uint64_t columnKey = spreadBits3(uint64_t(pa)) << a | spreadBits3(uint64_t(pb)) << b;
       for (int64_t pc = first; pc <= last; ++pc) {
-        cell[c] = pc;
-        ++stats_.candidatePairs;
-        if (exactOnly) {
+        Decision d = both(column, planeColumn.at(pc));
+        if (d != Decision::Out) d = both(d, lineBC.at(double(pc)));
+        if (d != Decision::Out) d = both(d, lineCA.at(double(pc)));
+        if (d == Decision::In) {
+          bricks_.setKey(columnKey | spreadBits3(uint64_t(pc)) << c);
+        } else if (d == Decision::Maybe) {
+          cell[c] = pc;
           exact(cell);
-          continue;
         }
-        Decision d = both(column, plane.at(cell));
-        if (d != Decision::Out) d = both(d, testBC.at(double(pb), double(pc)));
-        if (d != Decision::Out) d = both(d, testCA.at(double(pc), double(pa)));
-        if (d == Decision::In) bricks_.set(cell[0], cell[1], cell[2]);
-        else if (d == Decision::Maybe) exact(cell);
       }
     }
   }

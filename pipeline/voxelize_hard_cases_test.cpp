@@ -202,8 +202,9 @@ TEST(HardCases, SolidFillOfASphereMatchesItsVolume) {
     for (int y = 20; y < 44; ++y)
       for (int z = 20; z < 44; ++z) {
         const double dx = x + 0.5 - 32.3, dy = y + 0.5 - 31.7, dz = z + 0.5 - 32.1;
-        if (dx * dx + dy * dy + dz * dz < 17.0 * 17.0)
+        if (dx * dx + dy * dy + dz * dz < 17.0 * 17.0) {
           ASSERT_TRUE(std::binary_search(keys.begin(), keys.end(), mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})));
+        }
       }
 }
 

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Voxelization throughput against OpenVDB on the real scans -> docs/voxelize.md
+#   bench/voxelize/run.sh [BUILD_DIR]
+set -euo pipefail
+top=$(cd "$(dirname "$0")/../.." && pwd)
+build=${1:-$top/build}
+scans=("$top/data/bunny.ply")
+[ -f "$top/../shared/data/armadillo.off" ] && scans+=("$top/../shared/data/armadillo.off")
+{
+  echo "# Voxelization throughput"
+  echo
+  echo "Made by \`bench/voxelize/run.sh\` (commit $(git -C "$top" rev-parse --short HEAD), $(nproc) cores): conservative"
+  echo "(26-separating) surface voxelization, best of 3 runs, against OpenVDB's \`tools::meshToUnsignedDistanceField\`"
+  echo "with a narrow band of one voxel on the same mesh and grid, in the same run. Voxelization only: no file"
+  echo "reading, octree or writing. OpenVDB runs on TBB with every core."
+  echo
+  "$build/bench/voxelize_bench" "${scans[@]}" --depths 12,13 --repeat 3
+} >"$top/docs/voxelize.md"
+cat "$top/docs/voxelize.md"

@@ -1,0 +1,96 @@
+// Throughput of conservative voxelization, side by side with OpenVDB's
+// meshToVolume (unsigned distance field, narrow band of one voxel) on the same
+// mesh and grid, in the same run. Prints a Markdown table.
+//   voxelize_bench MESH... [--depths 12,13] [--repeat 3]
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/MeshToVolume.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "formats/mesh/mesh.h"
+#include "pipeline/voxelize.h"
+
+using namespace svodag;
+
+namespace {
+
+double seconds(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+template <class F>
+double bestOf(int repeat, F&& f) {
+  double best = 1e300;
+  for (int i = 0; i < repeat; ++i) {
+    const auto start = std::chrono::steady_clock::now();
+    f();
+    best = std::min(best, seconds(start));
+  }
+  return best;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> meshes;
+  std::vector<int> depths{12, 13};
+  int repeat = 3;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--depths" && i + 1 < argc) {
+      depths.clear();
+      for (std::string list = argv[++i]; !list.empty();) {
+        const auto comma = list.find(',');
+        depths.push_back(std::stoi(list.substr(0, comma)));
+        list = comma == std::string::npos ? "" : list.substr(comma + 1);
+      }
+    } else if (arg == "--repeat" && i + 1 < argc) {
+      repeat = std::stoi(argv[++i]);
+    } else {
+      meshes.push_back(arg);
+    }
+  }
+  openvdb::initialize();
+  std::printf("| scan | depth | triangles | svodag voxels | svodag 1 thread, s | svodag 2 threads, s | svodag voxels/s (2 threads) "
+              "| exact fallbacks | OpenVDB meshToVolume, s | OpenVDB active voxels | OpenVDB / svodag (2 threads) |\n");
+  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (const std::string& path : meshes) {
+    const TriangleMesh mesh = readMesh(path);
+    const Bounds bounds = meshBounds(mesh, path);
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> triangles;
+    for (int depth : depths) {
+      const WorldTransform transform = fitGrid(bounds, depth, path);
+      // OpenVDB works in index space: the same voxel units as svodag's, with
+      // its cell-centred convention (index i is our voxel i's centre).
+      points.clear();
+      for (const auto& v : mesh.vertices)
+        points.emplace_back(float((v[0] - transform.origin[0]) / transform.voxelSize - 0.5),
+                            float((v[1] - transform.origin[1]) / transform.voxelSize - 0.5),
+                            float((v[2] - transform.origin[2]) / transform.voxelSize - 0.5));
+      triangles.clear();
+      for (const auto& t : mesh.triangles) triangles.emplace_back(t[0], t[1], t[2]);
+
+      VoxelizeStats stats;
+      uint64_t voxels = 0;
+      const double one = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 1).voxelCount(); });
+      const double two = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 2).voxelCount(); });
+      uint64_t active = 0;
+      const auto identity = openvdb::math::Transform::createLinearTransform(1.0);
+      const double vdb = bestOf(std::min(repeat, 2), [&] {
+        auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*identity, points, triangles, {}, 1.0f);
+        active = grid->activeVoxelCount();
+      });
+      std::printf("| %s | %d | %zu | %llu | %.3f | %.3f | %.1f M | %llu of %llu | %.3f | %llu | %.1f× |\n",
+                  std::filesystem::path(path).stem().c_str(), depth, mesh.triangles.size(), (unsigned long long)voxels, one, two,
+                  double(voxels) / two / 1e6, (unsigned long long)stats.exactTests, (unsigned long long)stats.candidatePairs, vdb,
+                  (unsigned long long)active, vdb / two);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
