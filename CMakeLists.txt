@@ -19,6 +19,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(OpenVDB REQUIRED COMPONENTS openvdb)
 find_package(GTest REQUIRED)
+find_package(draco REQUIRED)
 find_package(CGAL REQUIRED)
 find_library(XXHASH_LIBRARY xxhash REQUIRED)
 

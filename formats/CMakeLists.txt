@@ -3,7 +3,17 @@
 add_library(svodag_formats
   encodings.cpp
   file_io.cpp
+  mesh/draco.cpp
+  mesh/indexed_mesh.cpp
+  mesh/mapped_file.cpp
   mesh/mesh.cpp
+  mesh/obj.cpp
+  mesh/off.cpp
+  mesh/ply.cpp
+  mesh/stl.cpp
+  mesh/text_scan.cpp
+  mesh/triangle_stream.cpp
+  mesh/vertex_store.cpp
   stats.cpp
   svdag.cpp
   vdb.cpp
@@ -11,4 +21,4 @@ add_library(svodag_formats
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats
   PUBLIC svodag::core
-  PRIVATE OpenVDB::openvdb ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)
+  PRIVATE OpenVDB::openvdb ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco)

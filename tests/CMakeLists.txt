@@ -3,7 +3,14 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/off_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/ply_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/stl_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp

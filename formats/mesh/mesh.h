@@ -1,6 +1,7 @@
 #pragma once
-// Triangle meshes in, in double precision. For now the readers hold the
-// whole mesh in memory (PLY and OFF); polygons are fan-triangulated.
+// Triangle meshes in, in double precision, held whole in memory as an indexed
+// mesh; polygons are fan-triangulated. For meshes larger than memory use
+// openTriangleStream() (triangle_stream.h), which shares these parsers.
 // Errors name the file and the place: "scan.ply: face 12: vertex index 99999
 // out of range (37706 vertices)".
 #include <array>
@@ -15,7 +16,9 @@ struct TriangleMesh {
   std::vector<std::array<uint32_t, 3>> triangles;
 };
 
-TriangleMesh readMesh(const std::string& path);  // by extension: .ply, .off
+// By extension: .ply, .obj, .stl, .off, .drc. STL triangles get three
+// vertices each (STL shares none).
+TriangleMesh readMesh(const std::string& path);
 TriangleMesh readPly(const std::string& path);
 TriangleMesh readOff(const std::string& path);
 

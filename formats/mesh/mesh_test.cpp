@@ -74,13 +74,14 @@ TEST(Mesh, ErrorsNameTheFileAndThePlace) {
   const std::string range = writeFile("range.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n");
   EXPECT_NE(errorOf(range).find("range.off:6: face 0: vertex index 7 out of range (3 vertices)"), std::string::npos) << errorOf(range);
   const std::string nan = writeFile("nan.off", "OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n");
-  EXPECT_NE(errorOf(nan).find("vertex 1 has a NaN"), std::string::npos) << errorOf(nan);
+  EXPECT_NE(errorOf(nan).find("nan.off:4: vertex 1: NaN or infinite coordinate"), std::string::npos) << errorOf(nan);
   const std::string shortLine = writeFile("short.off", "OFF\n3 1 0\n0 0\n");
   EXPECT_NE(errorOf(shortLine).find("short.off:3: vertex 0: expected 3 numbers"), std::string::npos) << errorOf(shortLine);
   const std::string truncated = writeFile("trunc.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
                                                        "property float y\nproperty float z\nend_header\nabcdefgh");
-  EXPECT_NE(errorOf(truncated).find("trunc.ply: vertex 0: the file is truncated at byte"), std::string::npos) << errorOf(truncated);
-  EXPECT_NE(errorOf(writeFile("x.stl", "solid")).find("unknown mesh format"), std::string::npos);
+  EXPECT_NE(errorOf(truncated).find("trunc.ply: truncated at byte"), std::string::npos) << errorOf(truncated);
+  EXPECT_NE(errorOf(truncated).find(": vertex 0 needs 12 bytes"), std::string::npos) << errorOf(truncated);
+  EXPECT_NE(errorOf(writeFile("x.xyz", "solid")).find("unknown mesh format"), std::string::npos);
 }
 
 }  // namespace svodag

@@ -1,0 +1,61 @@
+#include "formats/mesh/mapped_file.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+#include "core/error.h"
+
+namespace svodag {
+
+namespace {
+
+[[noreturn]] void ioFailure(const std::string& path, const std::string& action, int err) {
+  throw Error(ErrorKind::Io, path + ": " + action + ": " + std::strerror(err));
+}
+
+}  // namespace
+
+MappedFile::MappedFile(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) ioFailure(path, "cannot open for reading", errno);
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    ioFailure(path, "cannot read", err);
+  }
+  if (!S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw Error(ErrorKind::Io, path + ": cannot read: not a regular file");
+  }
+  size_ = static_cast<uint64_t>(st.st_size);
+  if (size_ == 0) {
+    ::close(fd);
+    data_ = "";  // mmap refuses a zero length; an empty view parses the same
+    return;
+  }
+  void* mapped = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
+  const int err = errno;
+  ::close(fd);  // the mapping keeps the file open
+  if (mapped == MAP_FAILED) ioFailure(path, "cannot map for reading", err);
+  data_ = static_cast<const char*>(mapped);
+  ::madvise(mapped, size_, MADV_SEQUENTIAL);
+}
+
+MappedFile::~MappedFile() {
+  if (size_ > 0) ::munmap(const_cast<char*>(data_), size_);
+}
+
+void MappedFile::release(const char* p) {
+  const uint64_t page = static_cast<uint64_t>(::sysconf(_SC_PAGESIZE));
+  const uint64_t upTo = static_cast<uint64_t>(p - data_) / page * page;
+  if (upTo > released_) ::madvise(const_cast<char*>(data_) + released_, upTo - released_, MADV_DONTNEED);
+  released_ = upTo;
+}
+
+}  // namespace svodag

@@ -1,0 +1,38 @@
+#pragma once
+// An input mesh file mapped read-only, read once from front to back. Parsing
+// straight from the mapping avoids a copy per byte and lets a 1 GB file
+// stream at memory speed; pages already parsed are handed back as the parse
+// moves on, so the process does not keep the whole file resident.
+#include <cstdint>
+#include <string>
+
+namespace svodag {
+
+class MappedFile {
+ public:
+  explicit MappedFile(const std::string& path);  // throws Error(Io)
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+  ~MappedFile();
+
+  const char* begin() const { return data_; }
+  const char* end() const { return data_ + size_; }
+  uint64_t size() const { return size_; }
+  uint64_t offsetOf(const char* p) const { return static_cast<uint64_t>(p - data_); }
+
+  // The parse has moved past `p`: drop the pages before it from this process
+  // (cheap to call often; it acts once per few tens of MiB).
+  void consumedUpTo(const char* p) {
+    if (static_cast<uint64_t>(p - data_) >= released_ + kReleaseStep) release(p);
+  }
+
+ private:
+  static constexpr uint64_t kReleaseStep = uint64_t{64} << 20;
+  void release(const char* p);
+
+  const char* data_ = nullptr;
+  uint64_t size_ = 0;
+  uint64_t released_ = 0;
+};
+
+}  // namespace svodag

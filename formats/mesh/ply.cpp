@@ -1,0 +1,489 @@
+// PLY: ASCII and binary in either byte order, any property order and types,
+// extra properties and elements skipped, polygons fan-triangulated. The body
+// is parsed straight from the mapped file, one element record at a time.
+#include <bit>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string_view>
+#include <vector>
+
+#include "core/error.h"
+#include "formats/mesh/indexed_mesh.h"
+#include "formats/mesh/mapped_file.h"
+#include "formats/mesh/readers.h"
+#include "formats/mesh/text_scan.h"
+
+namespace svodag {
+
+namespace {
+
+enum class PlyType { Int8, UInt8, Int16, UInt16, Int32, UInt32, Float32, Float64 };
+
+bool parsePlyType(std::string_view name, PlyType& type) {
+  static const std::pair<std::string_view, PlyType> names[] = {
+      {"char", PlyType::Int8},     {"int8", PlyType::Int8},       {"uchar", PlyType::UInt8},   {"uint8", PlyType::UInt8},
+      {"short", PlyType::Int16},   {"int16", PlyType::Int16},     {"ushort", PlyType::UInt16}, {"uint16", PlyType::UInt16},
+      {"int", PlyType::Int32},     {"int32", PlyType::Int32},     {"uint", PlyType::UInt32},   {"uint32", PlyType::UInt32},
+      {"float", PlyType::Float32}, {"float32", PlyType::Float32}, {"double", PlyType::Float64}, {"float64", PlyType::Float64}};
+  for (const auto& [n, t] : names)
+    if (name == n) {
+      type = t;
+      return true;
+    }
+  return false;
+}
+
+uint64_t plyTypeSize(PlyType t) {
+  switch (t) {
+    case PlyType::Int8: case PlyType::UInt8: return 1;
+    case PlyType::Int16: case PlyType::UInt16: return 2;
+    case PlyType::Int32: case PlyType::UInt32: case PlyType::Float32: return 4;
+    case PlyType::Float64: return 8;
+  }
+  return 0;
+}
+
+struct PlyProperty {
+  std::string name;
+  PlyType type = PlyType::Float32;  // of the value, or of a list's items
+  bool isList = false;
+  PlyType countType = PlyType::UInt8;
+};
+
+struct PlyElement {
+  std::string name;
+  uint64_t count = 0;
+  std::vector<PlyProperty> properties;
+  uint64_t fixedBytes = 0;  // bytes per binary record; 0 when it has a list
+};
+
+enum class PlyEncoding { Ascii, BinaryLittle, BinaryBig };
+
+template <typename T>
+T loadScalar(const char* p, bool swap) {
+  if constexpr (sizeof(T) == 1) {
+    T v;
+    std::memcpy(&v, p, 1);
+    return v;
+  } else {
+    using Bits = std::conditional_t<sizeof(T) == 2, uint16_t, std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>;
+    Bits bits;
+    std::memcpy(&bits, p, sizeof bits);
+    if (swap) {
+      if constexpr (sizeof(T) == 2) bits = __builtin_bswap16(bits);
+      if constexpr (sizeof(T) == 4) bits = __builtin_bswap32(bits);
+      if constexpr (sizeof(T) == 8) bits = __builtin_bswap64(bits);
+    }
+    return std::bit_cast<T>(bits);
+  }
+}
+
+double loadAsDouble(PlyType t, const char* p, bool swap) {
+  switch (t) {
+    case PlyType::Int8: return loadScalar<int8_t>(p, swap);
+    case PlyType::UInt8: return loadScalar<uint8_t>(p, swap);
+    case PlyType::Int16: return loadScalar<int16_t>(p, swap);
+    case PlyType::UInt16: return loadScalar<uint16_t>(p, swap);
+    case PlyType::Int32: return loadScalar<int32_t>(p, swap);
+    case PlyType::UInt32: return loadScalar<uint32_t>(p, swap);
+    case PlyType::Float32: return loadScalar<float>(p, swap);
+    case PlyType::Float64: return loadScalar<double>(p, swap);
+  }
+  return 0;
+}
+
+// A list length or index; float-typed ones must hold a whole number.
+bool loadAsInteger(PlyType t, const char* p, bool swap, int64_t& value) {
+  switch (t) {
+    case PlyType::Int8: value = loadScalar<int8_t>(p, swap); return true;
+    case PlyType::UInt8: value = loadScalar<uint8_t>(p, swap); return true;
+    case PlyType::Int16: value = loadScalar<int16_t>(p, swap); return true;
+    case PlyType::UInt16: value = loadScalar<uint16_t>(p, swap); return true;
+    case PlyType::Int32: value = loadScalar<int32_t>(p, swap); return true;
+    case PlyType::UInt32: value = loadScalar<uint32_t>(p, swap); return true;
+    case PlyType::Float32: case PlyType::Float64: break;
+  }
+  const double d = loadAsDouble(t, p, swap);
+  if (!(std::trunc(d) == d && std::fabs(d) < 9e15)) return false;
+  value = static_cast<int64_t>(d);
+  return true;
+}
+
+std::vector<std::string_view> splitWords(std::string_view line) {
+  std::vector<std::string_view> words;
+  const char* p = line.data();
+  const char* end = p + line.size();
+  for (p = text::skipBlanks(p, end); p < end; p = text::skipBlanks(p, end)) {
+    const char* stop = text::wordEnd(p, end);
+    words.emplace_back(p, static_cast<size_t>(stop - p));
+    p = stop;
+  }
+  return words;
+}
+
+bool parseCount(std::string_view word, uint64_t& count) {
+  const auto [stop, ec] = std::from_chars(word.data(), word.data() + word.size(), count);
+  return ec == std::errc() && stop == word.data() + word.size();
+}
+
+class PlyParser final : public IndexedMeshParser {
+ public:
+  explicit PlyParser(const std::string& path) : IndexedMeshParser(Indexing::FromZero), path_(path), file_(path) {
+    readHeader();
+    findVerticesAndFaces();
+    p_ = body_;
+  }
+
+  uint64_t vertexCountHint() const override {
+    if (vertexElement_ < 0) return 0;
+    // A corrupt count must not size the store: every vertex takes 3 bytes or more.
+    return std::min(elements_[size_t(vertexElement_)].count, static_cast<uint64_t>(file_.end() - body_) / 3);
+  }
+
+  std::string place() const override {
+    if (current_ >= elements_.size()) return path_;
+    return path_ + ": " + elements_[current_].name + " " + std::to_string(record_ - 1);
+  }
+
+  Item next(Point3& vertex, std::vector<int64_t>& polygon) override {
+    file_.consumedUpTo(p_);
+    for (;;) {
+      if (current_ >= elements_.size()) return Item::End;
+      const PlyElement& element = elements_[current_];
+      if (record_ < element.count) {
+        if (int(current_) == vertexElement_) {
+          readVertex(element, vertex);
+          ++record_;
+          return Item::Vertex;
+        }
+        if (int(current_) == faceElement_) {
+          readFace(element, polygon);
+          ++record_;
+          return Item::Polygon;
+        }
+        skipElement(element);
+      }
+      // Whatever follows the faces (or the vertices of a file without faces)
+      // is of no use to a triangle stream.
+      if (int(current_) == faceElement_ || (faceElement_ < 0 && int(current_) == vertexElement_)) {
+        current_ = elements_.size();
+        return Item::End;
+      }
+      ++current_;
+      record_ = 0;
+    }
+  }
+
+ private:
+  [[noreturn]] void headerError(uint64_t line, const std::string& fault) const {
+    throwInputError(path_ + ":" + std::to_string(line) + ": " + fault);
+  }
+
+  void readHeader() {
+    text::LineReader lines(file_.begin(), file_.end());
+    std::string_view line;
+    if (!lines.next(line) || line != "ply") headerError(1, "not a PLY file (no 'ply' line)");
+    bool sawFormat = false;
+    for (;;) {
+      if (!lines.next(line)) headerError(lines.lineNumber(), "the header has no end_header line");
+      const uint64_t at = lines.lineNumber();
+      const std::vector<std::string_view> words = splitWords(line);
+      if (words.empty()) continue;
+      const std::string_view keyword = words[0];
+      if (keyword == "end_header") break;
+      if (keyword == "comment" || keyword == "obj_info") continue;
+      if (keyword == "format") {
+        const std::string_view format = words.size() > 1 ? words[1] : "";
+        if (format == "ascii") encoding_ = PlyEncoding::Ascii;
+        else if (format == "binary_little_endian") encoding_ = PlyEncoding::BinaryLittle;
+        else if (format == "binary_big_endian") encoding_ = PlyEncoding::BinaryBig;
+        else headerError(at, "unknown format '" + std::string(format) + "'");
+        sawFormat = true;
+      } else if (keyword == "element") {
+        PlyElement e;
+        if (words.size() != 3 || !parseCount(words[2], e.count)) headerError(at, "expected 'element NAME COUNT'");
+        e.name = words[1];
+        elements_.push_back(std::move(e));
+      } else if (keyword == "property") {
+        if (elements_.empty()) headerError(at, "property before any element");
+        PlyProperty p;
+        if (words.size() == 5 && words[1] == "list") {
+          p.isList = true;
+          p.name = words[4];
+          if (!parsePlyType(words[2], p.countType) || !parsePlyType(words[3], p.type))
+            headerError(at, "unknown list types '" + std::string(words[2]) + " " + std::string(words[3]) + "'");
+        } else if (words.size() == 3 && words[1] != "list") {
+          p.name = words[2];
+          if (!parsePlyType(words[1], p.type)) headerError(at, "unknown property type '" + std::string(words[1]) + "'");
+        } else {
+          headerError(at, "expected 'property TYPE NAME' or 'property list COUNT_TYPE ITEM_TYPE NAME'");
+        }
+        elements_.back().properties.push_back(std::move(p));
+      } else {
+        headerError(at, "unknown header keyword '" + std::string(keyword) + "'");
+      }
+    }
+    if (!sawFormat) throwInputError(path_ + ": the header has no format line");
+    body_ = lines.position();
+    swap_ = encoding_ != PlyEncoding::Ascii &&
+            (encoding_ == PlyEncoding::BinaryLittle) != (std::endian::native == std::endian::little);
+    for (PlyElement& e : elements_) {
+      e.fixedBytes = 0;
+      for (const PlyProperty& p : e.properties) {
+        if (p.isList) {
+          e.fixedBytes = 0;
+          break;
+        }
+        e.fixedBytes += plyTypeSize(p.type);
+      }
+    }
+  }
+
+  void findVerticesAndFaces() {
+    for (size_t i = 0; i < elements_.size(); ++i) {
+      if (elements_[i].name == "vertex" && vertexElement_ < 0) vertexElement_ = int(i);
+      if (elements_[i].name == "face" && faceElement_ < 0) faceElement_ = int(i);
+    }
+    if (faceElement_ >= 0 && vertexElement_ < 0) throwInputError(path_ + ": a face element but no vertex element");
+    if (faceElement_ >= 0 && faceElement_ < vertexElement_)
+      throwInputError(path_ + ": the face element comes before the vertex element; this reader streams the faces, "
+                              "so they must follow the vertices they index");
+    if (vertexElement_ >= 0) {
+      const PlyElement& v = elements_[size_t(vertexElement_)];
+      uint64_t offset = 0;
+      for (size_t k = 0; k < v.properties.size(); ++k) {
+        const PlyProperty& p = v.properties[k];
+        for (int a = 0; a < 3; ++a)
+          if (!p.isList && p.name.size() == 1 && p.name[0] == char('x' + a)) {
+            axisProperty_[a] = int(k);
+            axisOffset_[a] = offset;
+          }
+        offset += plyTypeSize(p.type);
+      }
+      if (axisProperty_[0] < 0 || axisProperty_[1] < 0 || axisProperty_[2] < 0)
+        throwInputError(path_ + ": the vertex element lacks an x, y or z property");
+    }
+    if (faceElement_ >= 0) {
+      const PlyElement& f = elements_[size_t(faceElement_)];
+      for (size_t k = 0; k < f.properties.size(); ++k)
+        if (f.properties[k].isList && (f.properties[k].name == "vertex_indices" || f.properties[k].name == "vertex_index"))
+          indexProperty_ = int(k);
+      if (indexProperty_ < 0) throwInputError(path_ + ": the face element has no vertex_indices list");
+    }
+  }
+
+  // --- binary ----------------------------------------------------------------
+
+  [[noreturn]] void truncated(const PlyElement& e, const char* recordStart, uint64_t needs) const {
+    throwInputError(path_ + ": truncated at byte " + std::to_string(file_.offsetOf(recordStart)) + ": " + e.name + " " +
+                    std::to_string(record_) + " needs " + std::to_string(needs) + " bytes");
+  }
+
+  // Makes sure `bytes` more of the record that began at `recordStart` are there.
+  void need(const PlyElement& e, const char* recordStart, uint64_t bytes) const {
+    if (static_cast<uint64_t>(file_.end() - p_) < bytes)
+      truncated(e, recordStart, static_cast<uint64_t>(p_ - recordStart) + bytes);
+  }
+
+  int64_t binaryInteger(const PlyElement& e, PlyType type) {
+    int64_t value = 0;
+    if (!loadAsInteger(type, p_, swap_, value))
+      throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": a list length or index " +
+                      std::to_string(loadAsDouble(type, p_, swap_)) + " that is not a whole number");
+    p_ += plyTypeSize(type);
+    return value;
+  }
+
+  // A list's length, checked against what is left of the file.
+  uint64_t binaryListLength(const PlyElement& e, const PlyProperty& p, const char* recordStart) {
+    need(e, recordStart, plyTypeSize(p.countType));
+    const int64_t n = binaryInteger(e, p.countType);
+    if (n < 0) throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": list length " + std::to_string(n));
+    const uint64_t itemBytes = plyTypeSize(p.type);
+    if (static_cast<uint64_t>(n) > static_cast<uint64_t>(file_.end() - p_) / itemBytes)
+      truncated(e, recordStart, static_cast<uint64_t>(p_ - recordStart) + static_cast<uint64_t>(n) * itemBytes);
+    return static_cast<uint64_t>(n);
+  }
+
+  void readVertex(const PlyElement& e, Point3& vertex) {
+    if (encoding_ == PlyEncoding::Ascii) return readAsciiVertex(e, vertex);
+    const char* record = p_;
+    if (e.fixedBytes > 0) {
+      need(e, record, e.fixedBytes);
+      for (int a = 0; a < 3; ++a)
+        vertex[a] = loadAsDouble(e.properties[size_t(axisProperty_[a])].type, record + axisOffset_[a], swap_);
+      p_ += e.fixedBytes;
+      return;
+    }
+    for (size_t k = 0; k < e.properties.size(); ++k) {
+      const PlyProperty& p = e.properties[k];
+      if (p.isList) {
+        p_ += binaryListLength(e, p, record) * plyTypeSize(p.type);
+        continue;
+      }
+      need(e, record, plyTypeSize(p.type));
+      for (int a = 0; a < 3; ++a)
+        if (int(k) == axisProperty_[a]) vertex[a] = loadAsDouble(p.type, p_, swap_);
+      p_ += plyTypeSize(p.type);
+    }
+  }
+
+  void readFace(const PlyElement& e, std::vector<int64_t>& polygon) {
+    if (encoding_ == PlyEncoding::Ascii) return readAsciiFace(e, polygon);
+    const char* record = p_;
+    for (size_t k = 0; k < e.properties.size(); ++k) {
+      const PlyProperty& p = e.properties[k];
+      if (!p.isList) {
+        need(e, record, plyTypeSize(p.type));
+        p_ += plyTypeSize(p.type);
+      } else if (int(k) != indexProperty_) {
+        p_ += binaryListLength(e, p, record) * plyTypeSize(p.type);
+      } else {
+        polygon.resize(binaryListLength(e, p, record));
+        if (p.type == PlyType::Int32 || p.type == PlyType::UInt32) {
+          // The usual index type, read without the per-value dispatch.
+          const bool isSigned = p.type == PlyType::Int32;
+          for (int64_t& index : polygon) {
+            const uint32_t bits = loadScalar<uint32_t>(p_, swap_);
+            index = isSigned ? int64_t{static_cast<int32_t>(bits)} : int64_t{bits};
+            p_ += 4;
+          }
+        } else {
+          for (int64_t& index : polygon) index = binaryInteger(e, p.type);
+        }
+      }
+    }
+  }
+
+  void skipElement(const PlyElement& e) {
+    if (encoding_ == PlyEncoding::Ascii) {
+      for (; record_ < e.count; ++record_)
+        for (const PlyProperty& p : e.properties) {
+          const uint64_t n = p.isList ? asciiListLength(e) : 1;
+          for (uint64_t j = 0; j < n; ++j) asciiSkipWord(e);
+        }
+      return;
+    }
+    if (e.fixedBytes > 0) {
+      const uint64_t left = static_cast<uint64_t>(file_.end() - p_);
+      if (e.count > left / e.fixedBytes) {
+        record_ = left / e.fixedBytes;
+        truncated(e, p_ + record_ * e.fixedBytes, e.fixedBytes);
+      }
+      p_ += e.count * e.fixedBytes;
+      record_ = e.count;
+      return;
+    }
+    for (; record_ < e.count; ++record_) {
+      const char* record = p_;
+      for (const PlyProperty& p : e.properties) {
+        if (p.isList) {
+          p_ += binaryListLength(e, p, record) * plyTypeSize(p.type);
+        } else {
+          need(e, record, plyTypeSize(p.type));
+          p_ += plyTypeSize(p.type);
+        }
+      }
+    }
+  }
+
+  // --- ASCII -----------------------------------------------------------------
+
+  [[noreturn]] void asciiError(const PlyElement& e, const std::string& fault) const {
+    throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": " + fault);
+  }
+
+  const char* asciiWord(const PlyElement& e) {
+    p_ = text::skipSpace(p_, file_.end());
+    if (p_ == file_.end()) asciiError(e, "the file ends early");
+    return p_;
+  }
+
+  void asciiSkipWord(const PlyElement& e) { p_ = text::wordEnd(asciiWord(e), file_.end()); }
+
+  double asciiNumber(const PlyElement& e) {
+    const char* word = asciiWord(e);
+    double value = 0;
+    if (!text::parseDouble(p_, file_.end(), value)) asciiError(e, text::quoteWord(word, file_.end()) + " is not a number");
+    return value;
+  }
+
+  int64_t asciiInteger(const PlyElement& e) {
+    const char* word = asciiWord(e);
+    int64_t value = 0;
+    if (text::parseInt(p_, file_.end(), value) && (p_ == file_.end() || text::isSpace(*p_))) return value;
+    p_ = word;
+    double d = 0;
+    // Some writers print float-typed indices as "3.0".
+    if (text::parseDouble(p_, file_.end(), d) && std::trunc(d) == d && std::fabs(d) < 9e15) return static_cast<int64_t>(d);
+    p_ = word;
+    asciiError(e, text::quoteWord(word, file_.end()) + " is not a whole number");
+  }
+
+  uint64_t asciiListLength(const PlyElement& e) {
+    const int64_t n = asciiInteger(e);
+    // Each item takes two characters or more, so a longer list cannot be complete.
+    if (n < 0 || static_cast<uint64_t>(n) > static_cast<uint64_t>(file_.end() - p_) / 2 + 1)
+      asciiError(e, "list length " + std::to_string(n) + " is not plausible");
+    return static_cast<uint64_t>(n);
+  }
+
+  void readAsciiVertex(const PlyElement& e, Point3& vertex) {
+    for (size_t k = 0; k < e.properties.size(); ++k) {
+      const PlyProperty& p = e.properties[k];
+      if (p.isList) {
+        for (uint64_t n = asciiListLength(e); n > 0; --n) asciiSkipWord(e);
+        continue;
+      }
+      int axis = -1;
+      for (int a = 0; a < 3; ++a)
+        if (int(k) == axisProperty_[a]) axis = a;
+      if (axis >= 0) vertex[axis] = asciiNumber(e);
+      else asciiSkipWord(e);
+    }
+  }
+
+  void readAsciiFace(const PlyElement& e, std::vector<int64_t>& polygon) {
+    for (size_t k = 0; k < e.properties.size(); ++k) {
+      const PlyProperty& p = e.properties[k];
+      if (!p.isList) {
+        asciiSkipWord(e);
+      } else if (int(k) != indexProperty_) {
+        for (uint64_t n = asciiListLength(e); n > 0; --n) asciiSkipWord(e);
+      } else {
+        polygon.resize(asciiListLength(e));
+        for (int64_t& index : polygon) index = asciiInteger(e);
+      }
+    }
+  }
+
+  std::string path_;
+  MappedFile file_;
+  PlyEncoding encoding_ = PlyEncoding::Ascii;
+  bool swap_ = false;
+  std::vector<PlyElement> elements_;
+  const char* body_ = nullptr;
+  int vertexElement_ = -1;
+  int faceElement_ = -1;
+  int axisProperty_[3] = {-1, -1, -1};
+  uint64_t axisOffset_[3] = {0, 0, 0};  // within a fixed-size binary record
+  int indexProperty_ = -1;
+  const char* p_ = nullptr;
+  size_t current_ = 0;   // element being read
+  uint64_t record_ = 0;  // record of it being read
+};
+
+}  // namespace
+
+std::unique_ptr<TriangleStream> openPlyStream(const std::string& path, const ReadOptions& options) {
+  return makeIndexedTriangleStream(path, std::make_unique<PlyParser>(path), options);
+}
+
+TriangleMesh readPly(const std::string& path) {
+  PlyParser parser(path);
+  return collectIndexedMesh(parser);
+}
+
+}  // namespace svodag

@@ -1,0 +1,160 @@
+#include "formats/mesh/mesh_test_support.h"
+
+namespace svodag {
+
+namespace {
+
+using namespace test;
+
+std::string asciiPly() {
+  std::string s = "ply\r\nformat ascii 1.0\r\ncomment CRLF header\r\nelement vertex 5\r\nproperty float nx\r\n"
+                  "property double x\r\nproperty float y\r\nproperty float z\r\nelement face 5\r\nproperty uchar flags\r\n"
+                  "property list uint short vertex_indices\r\nend_header\r\n";
+  for (const Point3& v : kVertices) s += "9 " + std::to_string(v[0]) + " +" + std::to_string(v[1]) + "  " + std::to_string(v[2]) + "\n";
+  for (const auto& p : kPolygons) {
+    s += "7 " + std::to_string(p.size());
+    for (uint32_t i : p) s += " " + std::to_string(i);
+    s += "\n";
+  }
+  return s;
+}
+
+// A binary PLY with extra elements and properties around the ones that matter.
+template <typename Count, typename Index>
+std::string binaryPly(bool bigEndian, const std::string& countType, const std::string& indexType) {
+  Bytes b(bigEndian);
+  b.text("ply\nformat ") .text(bigEndian ? "binary_big_endian" : "binary_little_endian")
+      .text(" 1.0\ncomment extra elements before and after\nelement material 2\nproperty uchar r\n"
+            "property list uchar int16 ids\nelement vertex 5\nproperty uchar red\nproperty double x\n"
+            "property list uint8 float extra\nproperty float y\nproperty float z\nelement face 5\nproperty uchar flags\n"
+            "property list " + countType + " " + indexType + " vertex_indices\nproperty list uchar float texcoord\n"
+            "element trailer 1\nproperty int nothing\nend_header\n");
+  for (int m = 0; m < 2; ++m) b.put<uint8_t>(1).put<uint8_t>(2).put<int16_t>(-1).put<int16_t>(7);
+  for (const Point3& v : kVertices) {
+    b.put<uint8_t>(200).put<double>(v[0]).put<uint8_t>(1).put<float>(9.5f).put<float>(float(v[1])).put<float>(float(v[2]));
+  }
+  for (const auto& p : kPolygons) {
+    b.put<uint8_t>(3).put<Count>(Count(p.size()));
+    for (uint32_t i : p) b.put<Index>(Index(i));
+    b.put<uint8_t>(2).put<float>(0.5f).put<float>(0.25f);
+  }
+  b.put<int32_t>(42);
+  return b.str();
+}
+
+std::string triangleOnlyPlyHeader(const std::string& format, int vertices, int faces) {
+  return "ply\nformat " + format + " 1.0\nelement vertex " + std::to_string(vertices) +
+         "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(faces) +
+         "\nproperty list uchar int vertex_indices\nend_header\n";
+}
+
+}  // namespace
+
+TEST(PlyReader, AsciiRoundTrips) {
+  const std::string path = writeFile("ascii.ply", asciiPly());
+  EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles()));
+  EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(referenceTriangles()));
+}
+
+TEST(PlyReader, BinaryVariantsRoundTrip) {
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"le-u8.ply", binaryPly<uint8_t, uint8_t>(false, "uchar", "uint8")},
+      {"le-i16.ply", binaryPly<uint16_t, int16_t>(false, "ushort", "int16")},
+      {"be-u32.ply", binaryPly<uint32_t, uint32_t>(true, "uint", "uint32")},
+      {"be-i16.ply", binaryPly<int8_t, int16_t>(true, "char", "short")},
+      {"le-float.ply", binaryPly<uint8_t, float>(false, "uchar", "float")},
+  };
+  for (const auto& [name, bytes] : files) {
+    const std::string path = writeFile(name, bytes);
+    EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles())) << name;
+    EXPECT_EQ(flat(trianglesOf(readPly(path))), flat(referenceTriangles())) << name;
+  }
+}
+
+TEST(PlyReader, UppercaseExtensionAndEmptyFaceElement) {
+  const std::string path = writeFile("UPPER.PLY", triangleOnlyPlyHeader("ascii", 3, 0) + "0 0 0\n1 0 0\n0 1 0\n");
+  EXPECT_TRUE(streamAll(path).empty());
+  EXPECT_EQ(readMesh(path).vertices.size(), 3u);
+}
+
+TEST(PlyReader, IndexOutOfRangeNamesFaceAndCount) {
+  std::string s = triangleOnlyPlyHeader("ascii", 3, 2) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 99999\n";
+  const std::string path = writeFile("scan.ply", s);
+  const std::string message = streamError(path);
+  EXPECT_NE(message.find("scan.ply: face 1: vertex index 99999 out of range (3 vertices)"), std::string::npos) << message;
+  EXPECT_EQ(readMeshError(path), message);
+}
+
+TEST(PlyReader, NanAndInfinityNameTheVertex) {
+  const std::string ascii = writeFile("nan-ascii.ply", triangleOnlyPlyHeader("ascii", 3, 1) + "0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_NE(streamError(ascii).find("nan-ascii.ply: vertex 1: NaN or infinite coordinate"), std::string::npos)
+      << streamError(ascii);
+  const std::string inf = writeFile("inf-ascii.ply", triangleOnlyPlyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 -inf 0\n3 0 1 2\n");
+  EXPECT_NE(streamError(inf).find("inf-ascii.ply: vertex 2: NaN or infinite coordinate"), std::string::npos) << streamError(inf);
+
+  Bytes b;
+  b.text(triangleOnlyPlyHeader("binary_little_endian", 3, 1));
+  for (float f : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, std::numeric_limits<float>::infinity(), 0.f}) b.put(f);
+  b.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
+  const std::string binary = writeFile("inf-binary.ply", b.str());
+  EXPECT_NE(streamError(binary).find("inf-binary.ply: vertex 2: NaN or infinite coordinate"), std::string::npos)
+      << streamError(binary);
+}
+
+TEST(PlyReader, AWordThatIsNotANumber) {
+  const std::string path = writeFile("word.ply", triangleOnlyPlyHeader("ascii", 3, 1) + "0 0 0\n1 abc 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_NE(streamError(path).find("word.ply: vertex 1: 'abc' is not a number"), std::string::npos) << streamError(path);
+}
+
+TEST(PlyReader, TruncatedBinaryNamesTheByteAndTheRecord) {
+  const std::string header = triangleOnlyPlyHeader("binary_little_endian", 3, 1);
+  Bytes b;
+  b.text(header);
+  for (float f : {0.f, 0.f, 0.f, 1.f, 0.f}) b.put(f);  // the second vertex lacks its z
+  const std::string path = writeFile("trunc.ply", b.str());
+  const std::string expected = "trunc.ply: truncated at byte " + std::to_string(header.size() + 12) + ": vertex 1 needs 12 bytes";
+  EXPECT_NE(streamError(path).find(expected), std::string::npos) << streamError(path);
+
+  Bytes faces;
+  faces.text(header);
+  for (int i = 0; i < 9; ++i) faces.put<float>(0);
+  faces.put<uint8_t>(3).put<int32_t>(0);
+  const std::string facePath = writeFile("trunc-face.ply", faces.str());
+  const std::string faceExpected =
+      "trunc-face.ply: truncated at byte " + std::to_string(header.size() + 36) + ": face 0 needs 13 bytes";
+  EXPECT_NE(streamError(facePath).find(faceExpected), std::string::npos) << streamError(facePath);
+  ReadOptions skip;
+  skip.skipBad = true;
+  EXPECT_NE(streamError(facePath, skip).find("truncated at byte"), std::string::npos) << "skipBad keeps structural errors";
+}
+
+TEST(PlyReader, FacesBeforeVerticesAreRejected) {
+  const std::string path = writeFile("faces-first.ply",
+                                     "ply\nformat ascii 1.0\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                     "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+                                     "3 0 1 2\n0 0 0\n1 0 0\n0 1 0\n");
+  EXPECT_NE(streamError(path).find("faces-first.ply: the face element comes before the vertex element"), std::string::npos)
+      << streamError(path);
+}
+
+TEST(PlyReader, HeaderErrorsNameTheLine) {
+  const std::string path = writeFile("badheader.ply", "ply\nformat ascii 1.0\nelement vertex three\nend_header\n");
+  EXPECT_NE(streamError(path).find("badheader.ply:3: expected 'element NAME COUNT'"), std::string::npos) << streamError(path);
+  const std::string notPly = writeFile("notply.ply", "hello\n");
+  EXPECT_NE(streamError(notPly).find("notply.ply:1: not a PLY file"), std::string::npos) << streamError(notPly);
+}
+
+TEST(PlyReader, SkipBadDropsAndCounts) {
+  // Vertex 4 is NaN; faces: a good quad (2 triangles), one using vertex 4,
+  // one with index 9, one with 2 vertices, a good triangle.
+  const std::string path = writeFile("skip.ply", triangleOnlyPlyHeader("ascii", 5, 5) +
+                                                     "0 0 0\n1 0 0\n1 1 0\n0 1 0\nnan 0 0\n"
+                                                     "4 0 1 2 3\n3 0 1 4\n3 0 1 9\n2 0 1\n3 1 2 3\n");
+  ReadOptions options;
+  options.skipBad = true;
+  uint64_t skipped = 0;
+  EXPECT_EQ(streamAll(path, options, &skipped).size(), 3u);
+  EXPECT_EQ(skipped, 3u);
+}
+
+}  // namespace svodag

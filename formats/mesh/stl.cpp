@@ -1,0 +1,210 @@
+// STL, binary and ASCII. Triangles carry their own corners, so no vertex
+// array is kept; triangles are counted from 1 in messages, as STL has no
+// indices that would suggest counting from 0.
+#include <algorithm>
+#include <bit>
+#include <cctype>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string_view>
+
+#include "formats/mesh/mapped_file.h"
+#include "formats/mesh/readers.h"
+#include "formats/mesh/text_scan.h"
+
+namespace svodag {
+
+namespace {
+
+constexpr uint64_t kHeaderBytes = 84;  // 80 free bytes and the triangle count
+constexpr uint64_t kRecordBytes = 50;  // normal, three corners, attribute word
+
+bool isFinite(const Triangle& t) {
+  for (const Point3& p : t.v)
+    for (double c : p)
+      if (!std::isfinite(c)) return false;
+  return true;
+}
+
+uint32_t loadLittleUint32(const char* p) {
+  unsigned char b[4];
+  std::memcpy(b, p, 4);
+  return uint32_t{b[0]} | uint32_t{b[1]} << 8 | uint32_t{b[2]} << 16 | uint32_t{b[3]} << 24;
+}
+
+float loadLittleFloat(const char* p) { return std::bit_cast<float>(loadLittleUint32(p)); }
+
+bool equalsIgnoringCase(std::string_view word, std::string_view lower) {
+  return word.size() == lower.size() &&
+         std::equal(word.begin(), word.end(), lower.begin(), [](char a, char b) { return std::tolower(static_cast<unsigned char>(a)) == b; });
+}
+
+// Many binary files also begin with "solid", so the size decides first: a
+// binary file is exactly its header and its records. Failing that, "solid"
+// and no control bytes early on say ASCII - which keeps a truncated binary
+// file with a "solid" header reported as truncated rather than as bad text
+// (its triangle count and zero normals are full of NUL bytes).
+bool isBinaryStl(const MappedFile& file) {
+  if (file.size() >= kHeaderBytes &&
+      kHeaderBytes + kRecordBytes * uint64_t{loadLittleUint32(file.begin() + 80)} == file.size())
+    return true;
+  const char* p = text::skipSpace(file.begin(), file.end());
+  if (file.end() - p < 5 || !equalsIgnoringCase(std::string_view(p, 5), "solid")) return true;
+  const char* probeEnd = file.begin() + std::min<uint64_t>(file.size(), 512);
+  return std::any_of(file.begin(), probeEnd, [](char c) {
+    const auto u = static_cast<unsigned char>(c);
+    return (u < 0x20 && !text::isSpace(c)) || u == 0x7f;
+  });
+}
+
+class StlReader {
+ public:
+  StlReader(const std::string& path, bool skipBad)
+      : path_(path), file_(path), skipBad_(skipBad), lines_(file_.begin(), file_.end()) {
+    binary_ = isBinaryStl(file_);
+    if (!binary_) return;
+    if (file_.size() < kHeaderBytes)
+      throwInputError(path_ + ": truncated at byte 0: the header needs " + std::to_string(kHeaderBytes) + " bytes");
+    triangleCount_ = loadLittleUint32(file_.begin() + 80);
+  }
+
+  // The next good triangle; false at the end of the file.
+  bool next(Triangle& t) { return binary_ ? nextBinary(t) : nextAscii(t); }
+  uint64_t skipped() const { return skipped_; }
+  uint64_t triangleCountHint() const {
+    return binary_ ? std::min(triangleCount_, file_.size() / kRecordBytes) : 0;
+  }
+
+ private:
+  bool nextBinary(Triangle& t) {
+    while (triangle_ < triangleCount_) {
+      const uint64_t offset = kHeaderBytes + kRecordBytes * triangle_++;
+      if (file_.size() - offset < kRecordBytes)
+        throwInputError(path_ + ": truncated at byte " + std::to_string(offset) + ": triangle " +
+                        std::to_string(triangle_) + " needs " + std::to_string(kRecordBytes) + " bytes");
+      const char* corner = file_.begin() + offset + 12;  // past the normal, which the corners determine
+      for (Point3& p : t.v)
+        for (double& c : p) {
+          c = loadLittleFloat(corner);
+          corner += 4;
+        }
+      file_.consumedUpTo(corner);
+      if (isFinite(t)) return true;
+      if (!skipBad_) throwInputError(path_ + ": triangle " + std::to_string(triangle_) + ": NaN or infinite coordinate");
+      ++skipped_;
+    }
+    return false;
+  }
+
+  [[noreturn]] void fail(uint64_t line, const std::string& fault) const {
+    throwInputError(path_ + ":" + std::to_string(line) + ": " + fault);
+  }
+
+  bool nextAscii(Triangle& t) {
+    std::string_view line;
+    while (lines_.next(line)) {
+      const char* end = line.data() + line.size();
+      const char* p = text::skipBlanks(line.data(), end);
+      const char* keywordEnd = text::wordEnd(p, end);
+      const std::string_view keyword(p, static_cast<size_t>(keywordEnd - p));
+      if (keyword.empty() || equalsIgnoringCase(keyword, "solid") || equalsIgnoringCase(keyword, "endsolid") ||
+          equalsIgnoringCase(keyword, "outer") || equalsIgnoringCase(keyword, "endloop"))
+        continue;
+      if (equalsIgnoringCase(keyword, "facet")) {
+        if (inFacet_) fail(lines_.lineNumber(), "a facet inside a facet (no endfacet before it)");
+        inFacet_ = true;
+        corners_ = 0;
+        facetLine_ = lines_.lineNumber();
+        badLine_ = 0;
+      } else if (equalsIgnoringCase(keyword, "vertex")) {
+        if (!inFacet_) fail(lines_.lineNumber(), "a vertex outside a facet");
+        Point3 corner;
+        p = keywordEnd;
+        for (double& c : corner) {
+          p = text::skipBlanks(p, end);
+          if (!text::parseDouble(p, end, c)) fail(lines_.lineNumber(), "expected 3 numbers");
+        }
+        if (corners_ < 3) t.v[corners_] = corner;
+        if (badLine_ == 0 && !(std::isfinite(corner[0]) && std::isfinite(corner[1]) && std::isfinite(corner[2])))
+          badLine_ = lines_.lineNumber();
+        ++corners_;
+      } else if (equalsIgnoringCase(keyword, "endfacet")) {
+        if (!inFacet_) fail(lines_.lineNumber(), "endfacet without a facet");
+        inFacet_ = false;
+        ++triangle_;
+        if (corners_ == 3 && badLine_ == 0) {
+          file_.consumedUpTo(lines_.position());
+          return true;
+        }
+        if (!skipBad_) {
+          if (corners_ != 3)
+            fail(facetLine_, "triangle " + std::to_string(triangle_) + ": " + std::to_string(corners_) +
+                                 " vertices, a facet needs 3");
+          fail(badLine_, "triangle " + std::to_string(triangle_) + ": NaN or infinite coordinate");
+        }
+        ++skipped_;
+      } else {
+        fail(lines_.lineNumber(), "unexpected " + text::quoteWord(p, end) + " (not an ASCII STL keyword)");
+      }
+    }
+    if (inFacet_) fail(lines_.lineNumber(), "the file ends inside a facet");
+    return false;
+  }
+
+  std::string path_;
+  MappedFile file_;
+  bool skipBad_;
+  bool binary_ = false;
+  uint64_t triangleCount_ = 0;  // binary: as the header says
+  uint64_t triangle_ = 0;       // triangles read so far
+  uint64_t skipped_ = 0;
+  // ASCII: the facet being read.
+  text::LineReader lines_;
+  bool inFacet_ = false;
+  int corners_ = 0;
+  uint64_t facetLine_ = 0;
+  uint64_t badLine_ = 0;  // of its first NaN or infinite corner
+};
+
+class StlTriangleStream final : public TriangleStream {
+ public:
+  StlTriangleStream(const std::string& path, const ReadOptions& options)
+      : TriangleStream(path), reader_(path, options.skipBad) {}
+
+  size_t next(std::vector<Triangle>& out, size_t max) override {
+    out.clear();
+    Triangle t;
+    while (out.size() < max && reader_.next(t)) out.push_back(t);
+    return out.size();
+  }
+
+  uint64_t skippedTriangles() const override { return reader_.skipped(); }
+
+ private:
+  StlReader reader_;
+};
+
+}  // namespace
+
+std::unique_ptr<TriangleStream> openStlStream(const std::string& path, const ReadOptions& options) {
+  return std::make_unique<StlTriangleStream>(path, options);
+}
+
+TriangleMesh readStl(const std::string& path) {
+  StlReader reader(path, /*skipBad=*/false);
+  TriangleMesh mesh;
+  mesh.vertices.reserve(3 * reader.triangleCountHint());
+  mesh.triangles.reserve(reader.triangleCountHint());
+  Triangle t;
+  while (reader.next(t)) {
+    if (mesh.vertices.size() > std::numeric_limits<uint32_t>::max() - 3)
+      throwInputError(path + ": more than 2^32 - 1 corners (an indexed mesh has 32-bit indices)");
+    const auto first = static_cast<uint32_t>(mesh.vertices.size());
+    mesh.vertices.insert(mesh.vertices.end(), {t.v[0], t.v[1], t.v[2]});
+    mesh.triangles.push_back({first, first + 1, first + 2});
+  }
+  return mesh;
+}
+
+}  // namespace svodag

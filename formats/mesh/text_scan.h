@@ -1,0 +1,61 @@
+#pragma once
+// Scanning the text mesh formats (OBJ, OFF, ASCII PLY and STL) straight from
+// a mapped file: lines, words and numbers, locale-free via std::from_chars.
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+namespace svodag::text {
+
+// Word separators within a line ('\n' ends the line instead).
+inline bool isBlank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
+inline bool isSpace(char c) { return isBlank(c) || c == '\n'; }
+
+inline const char* skipBlanks(const char* p, const char* end) {
+  while (p < end && isBlank(*p)) ++p;
+  return p;
+}
+inline const char* skipSpace(const char* p, const char* end) {
+  while (p < end && isSpace(*p)) ++p;
+  return p;
+}
+inline const char* wordEnd(const char* p, const char* end) {
+  while (p < end && !isSpace(*p)) ++p;
+  return p;
+}
+
+// A number at `p` that runs up to a space or `end`; a leading '+' is accepted
+// and "nan"/"inf" are read as such, so that callers report them as NaN rather
+// than as not-a-number. Advances `p` past it; false (p unchanged) otherwise.
+bool parseDouble(const char*& p, const char* end, double& value);
+// An integer at `p` (a leading '+' accepted); it may be followed by anything,
+// which the caller checks. Advances `p`; false (p unchanged) otherwise.
+bool parseInt(const char*& p, const char* end, int64_t& value);
+
+// The word at `p` for a message, shortened if it is long.
+std::string quoteWord(const char* p, const char* end);
+
+// Lines of a text, numbered from 1. Optionally a backslash at the end of a
+// line joins it to the next one (OBJ), in which case the joined line is
+// numbered by its first line.
+class LineReader {
+ public:
+  LineReader(const char* begin, const char* end, bool joinContinuations = false)
+      : p_(begin), end_(end), join_(joinContinuations) {}
+
+  // The next line without its "\n" or "\r\n"; false at the end of the text.
+  bool next(std::string_view& line);
+  uint64_t lineNumber() const { return lineNumber_; }
+  // Where the text after the line next() returned begins.
+  const char* position() const { return p_; }
+
+ private:
+  const char* p_;
+  const char* end_;
+  bool join_;
+  uint64_t lineNumber_ = 0;
+  uint64_t nextLineNumber_ = 1;
+  std::string joined_;
+};
+
+}  // namespace svodag::text

@@ -1,0 +1,38 @@
+// openTriangleStream(): the reader by the file's extension.
+#include "formats/mesh/triangle_stream.h"
+
+#include <algorithm>
+#include <cctype>
+
+#include "core/error.h"
+#include "formats/mesh/readers.h"
+
+namespace svodag {
+
+void throwInputError(const std::string& message) { throw Error(ErrorKind::Input, message); }
+
+MeshFormat meshFormatOf(const std::string& path) {
+  const auto dot = path.find_last_of("./");
+  std::string ext = dot == std::string::npos || path[dot] == '/' ? "" : path.substr(dot + 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  if (ext == "ply") return MeshFormat::Ply;
+  if (ext == "obj") return MeshFormat::Obj;
+  if (ext == "stl") return MeshFormat::Stl;
+  if (ext == "off") return MeshFormat::Off;
+  if (ext == "drc") return MeshFormat::Draco;
+  const std::string format = ext.empty() ? ", no file extension" : " '." + ext + "'";
+  throw Error(ErrorKind::Usage, path + ": unknown mesh format" + format + " (supported: .ply, .obj, .stl, .off, .drc)");
+}
+
+std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options) {
+  switch (meshFormatOf(path)) {
+    case MeshFormat::Ply: return openPlyStream(path, options);
+    case MeshFormat::Obj: return openObjStream(path, options);
+    case MeshFormat::Stl: return openStlStream(path, options);
+    case MeshFormat::Off: return openOffStream(path, options);
+    case MeshFormat::Draco: return openDracoStream(path, options);
+  }
+  throw Error(ErrorKind::Internal, path + ": no reader for this mesh format");
+}
+
+}  // namespace svodag

@@ -1,0 +1,111 @@
+#include "formats/mesh/triangle_stream.h"
+
+#include "formats/mesh/mesh_test_support.h"
+
+namespace svodag {
+
+using namespace test;
+
+namespace {
+
+std::string referencePly() {
+  std::string s = "ply\nformat ascii 1.0\nelement vertex " + std::to_string(kVertices.size()) +
+                  "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(kPolygons.size()) +
+                  "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const auto& p : kPolygons) {
+    s += std::to_string(p.size());
+    for (uint32_t i : p) s += " " + std::to_string(i);
+    s += "\n";
+  }
+  return s;
+}
+
+std::string referenceObj() {
+  std::string s;
+  for (const Point3& v : kVertices) s += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const auto& p : kPolygons) {
+    s += "f";
+    for (uint32_t i : p) s += " " + std::to_string(i + 1);
+    s += "\n";
+  }
+  return s;
+}
+
+std::string referenceOff() {
+  std::string s = "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n";
+  for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const auto& p : kPolygons) {
+    s += std::to_string(p.size());
+    for (uint32_t i : p) s += " " + std::to_string(i);
+    s += "\n";
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(TriangleStream, UnknownExtensionIsAUsageErrorListingTheFormats) {
+  for (const std::string name : {"mesh.xyz", "noextension"}) {
+    try {
+      openTriangleStream(writeFile(name, "data"));
+      FAIL() << name;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Usage);
+      EXPECT_NE(std::string(e.what()).find("supported: .ply, .obj, .stl, .off, .drc"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(TriangleStream, AMissingFileIsAnIoError) {
+  try {
+    openTriangleStream(tempPath("does-not-exist.obj"));
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_NE(std::string(e.what()).find("does-not-exist.obj: cannot open for reading"), std::string::npos) << e.what();
+  }
+}
+
+TEST(TriangleStream, ATinyVertexBudgetSpillsAndGivesTheSameTriangles) {
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"spill.ply", referencePly()}, {"spill.obj", referenceObj()}, {"spill.off", referenceOff()}};
+  ReadOptions tiny;
+  tiny.vertexMemoryBudget = 64;
+  ReadOptions nowhere = tiny;
+  nowhere.temporaryDirectory = tempPath("no-such-dir");
+  for (const auto& [name, text] : files) {
+    const std::string path = writeFile(name, text);
+    EXPECT_EQ(flat(streamAll(path, tiny)), flat(referenceTriangles())) << name;
+    // Proof that the vertices did go to a file: with nowhere to put it, it fails.
+    EXPECT_NE(streamError(path, nowhere).find("cannot create a temporary vertex file"), std::string::npos) << name;
+  }
+}
+
+TEST(TriangleStream, BatchesOfSevenFromAHundredAcrossPolygons) {
+  // 51 vertices in a strip and 50 quads: 100 triangles, batches cut quads in two.
+  std::string s = "OFF\n102 50 0\n";
+  for (int i = 0; i < 51; ++i) s += std::to_string(i) + " 0 0\n" + std::to_string(i) + " 1 0\n";
+  for (int q = 0; q < 50; ++q)
+    s += "4 " + std::to_string(2 * q) + " " + std::to_string(2 * q + 2) + " " + std::to_string(2 * q + 3) + " " +
+         std::to_string(2 * q + 1) + "\n";
+  const std::string path = writeFile("strip.off", s);
+  auto stream = openTriangleStream(path);
+  std::vector<Triangle> batch, all;
+  std::vector<size_t> sizes;
+  for (;;) {
+    const size_t n = stream->next(batch, 7);
+    sizes.push_back(n);
+    EXPECT_EQ(batch.size(), n);
+    all.insert(all.end(), batch.begin(), batch.end());
+    if (n == 0) break;
+  }
+  std::vector<size_t> expected(14, 7);
+  expected.push_back(2);
+  expected.push_back(0);
+  EXPECT_EQ(sizes, expected);
+  EXPECT_EQ(flat(all), flat(trianglesOf(readMesh(path))));
+  EXPECT_EQ(stream->next(batch, 7), 0u) << "stays at the end";
+}
+
+}  // namespace svodag
