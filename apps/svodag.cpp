@@ -84,12 +84,13 @@ int main(int argc, char** argv) {
   BuildOptions build;
   bool force = false;
   auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
-  buildCmd->add_option("inputs", build.inputs, "meshes (.ply, .off); several build their union")->required();
+  buildCmd->add_option("inputs", build.inputs, "meshes (.ply, .obj, .stl, .off, .drc); several build their union")->required();
   buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
   auto* depthOpt = buildCmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")->check(CLI::Range(3, 21));
   buildCmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
   buildCmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
   buildCmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
+  buildCmd->add_flag("--skip-bad", build.skipBad, "drop triangles with bad indices or NaN vertices and report how many");
   buildCmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
   buildCmd->add_flag("-f,--force", force, "replace the output if it exists");
 
@@ -132,6 +133,8 @@ int main(int argc, char** argv) {
     if (*buildCmd) {
       refuseToReplace(build.output, force);
       const BuildReport r = buildInMemory(build);
+      if (r.skippedTriangles > 0)
+        std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
       std::fprintf(stderr,
                    "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided exactly), "
                    "%llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s\n",

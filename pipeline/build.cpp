@@ -2,12 +2,16 @@
 
 #include <chrono>
 #include <filesystem>
+#include <exception>
+#include <mutex>
+#include <span>
 #include <thread>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/svo.h"
 #include "formats/mesh/mesh.h"
+#include "formats/mesh/triangle_stream.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
 #include "pipeline/reduce.h"
@@ -17,16 +21,76 @@ namespace svodag {
 
 namespace {
 
-// All inputs as one scene (their union).
-TriangleMesh readScene(const std::vector<std::string>& inputs) {
-  TriangleMesh scene;
+constexpr size_t kBatchTriangles = 65536;
+
+// Runs work(i) for i in [0, count) on `count` threads, the caller's among them;
+// the first exception is rethrown once all have stopped.
+template <class Work>
+void onThreads(int count, Work&& work) {
+  std::vector<std::thread> pool;
+  std::exception_ptr failure;
+  std::mutex failureLock;
+  auto guarded = [&](int i) {
+    try {
+      work(i);
+    } catch (...) {
+      std::lock_guard lock(failureLock);
+      if (!failure) failure = std::current_exception();
+    }
+  };
+  for (int i = 1; i < count; ++i) pool.emplace_back(guarded, i);
+  guarded(0);
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+struct SceneScan {
+  Bounds bounds;
+  uint64_t triangles = 0;
+  uint64_t skipped = 0;
+};
+
+// Pass 1: the bounds of every triangle of every input (their union is the scene).
+SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& read) {
+  SceneScan scan;
+  bool any = false;
+  std::vector<Triangle> batch;
   for (const std::string& path : inputs) {
-    TriangleMesh mesh = readMesh(path);
-    const auto base = static_cast<uint32_t>(scene.vertices.size());
-    scene.vertices.insert(scene.vertices.end(), mesh.vertices.begin(), mesh.vertices.end());
-    for (auto t : mesh.triangles) scene.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    auto stream = openTriangleStream(path, read);
+    while (stream->next(batch, kBatchTriangles) > 0) {
+      for (const Triangle& t : batch)
+        for (const Point3& v : t.v) {
+          if (!any) scan.bounds.min = scan.bounds.max = v, any = true;
+          for (int a = 0; a < 3; ++a) {
+            scan.bounds.min[a] = std::min(scan.bounds.min[a], v[a]);
+            scan.bounds.max[a] = std::max(scan.bounds.max[a], v[a]);
+          }
+        }
+      scan.triangles += batch.size();
+    }
+    scan.skipped += stream->skippedTriangles();
   }
-  return scene;
+  if (scan.triangles == 0)
+    throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0] : "the input meshes") + ": no triangles");
+  return scan;
+}
+
+// Pass 2: every batch split between the threads' voxelizers.
+VoxelSet voxelizeScene(const std::vector<std::string>& inputs, const ReadOptions& read, const WorldTransform& transform,
+                       int depth, VoxelMode mode, Fill fill, int threads, VoxelizeStats& stats) {
+  std::vector<Voxelizer> shares;
+  for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
+  std::vector<Triangle> batch;
+  for (const std::string& path : inputs) {
+    auto stream = openTriangleStream(path, read);
+    while (stream->next(batch, kBatchTriangles) > 0) {
+      onThreads(threads, [&](int i) {
+        const size_t begin = batch.size() * i / threads, end = batch.size() * (i + 1) / threads;
+        shares[i].add(std::span<const Triangle>(batch).subspan(begin, end - begin));
+      });
+    }
+  }
+  return Voxelizer::finishTogether(shares, &stats);
 }
 
 nlohmann::json describeSources(const std::vector<std::string>& inputs) {
@@ -53,13 +117,13 @@ uint64_t writeVoxels(const std::string& output, const VoxelSet& voxels, const Wo
 // No times, hosts or absolute paths: the same inputs (by file name and size)
 // and parameters give the same bytes.
 std::string buildMetadata(const BuildOptions& options, int depth, const WorldTransform& transform, uint64_t triangles,
-                          uint64_t voxels) {
+                          uint64_t skipped, uint64_t voxels) {
   const nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
       {"sources", describeSources(options.inputs)},
       {"parameters", {{"depth", depth}, {"mode", options.mode}, {"fill", options.fill}, {"voxel_size", transform.voxelSize}}},
-      {"statistics", {{"triangles", triangles}, {"voxels", voxels}}},
+      {"statistics", {{"triangles", triangles}, {"skipped_triangles", skipped}, {"voxels", voxels}}},
   };
   return meta.dump();
 }
@@ -71,30 +135,33 @@ BuildReport buildInMemory(const BuildOptions& options) {
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
   if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
 
-  const TriangleMesh scene = readScene(options.inputs);
+  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  ReadOptions read;
+  read.skipBad = options.skipBad;
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
-  const Bounds bounds = meshBounds(scene, sceneName);
+  const SceneScan scan = scanScene(options.inputs, read);
   int depth = options.depth;
   WorldTransform transform;
   if (options.voxelSize > 0) {
-    depth = depthForVoxelSize(bounds, options.voxelSize, sceneName);
-    transform = {bounds.min, options.voxelSize};
+    depth = depthForVoxelSize(scan.bounds, options.voxelSize, sceneName);
+    transform = {scan.bounds.min, options.voxelSize};
   } else {
-    transform = fitGrid(bounds, depth, sceneName);
+    transform = fitGrid(scan.bounds, depth, sceneName);
   }
 
   VoxelizeStats voxelizeStats;
-  const VoxelSet voxels = voxelizeMesh(scene, transform, depth, parseMode(options.mode), parseFill(options.fill), &voxelizeStats,
-                                        options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency())));
+  const VoxelSet voxels = voxelizeScene(options.inputs, read, transform, depth, parseMode(options.mode), parseFill(options.fill),
+                                        threads, voxelizeStats);
   if (voxels.bricks.empty()) throw Error(ErrorKind::Input, sceneName + ": no voxels (the mesh lies outside the grid)");
   BuildReport report;
-  report.triangles = scene.triangles.size();
+  report.triangles = scan.triangles;
+  report.skippedTriangles = scan.skipped;
   report.voxels = voxels.voxelCount();
   report.depth = depth;
   report.candidatePairs = voxelizeStats.candidatePairs;
   report.exactTests = voxelizeStats.exactTests;
   report.fileBytes = writeVoxels(options.output, voxels, transform,
-                                 buildMetadata(options, depth, transform, report.triangles, report.voxels), &report);
+                                 buildMetadata(options, depth, transform, report.triangles, report.skippedTriangles, report.voxels), &report);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
 }

@@ -1,6 +1,7 @@
 #pragma once
-// The build driver: meshes in, one .svdag file out. In memory for now; the
-// stages are the ones of the out-of-core build (docs/architecture.md).
+// The build driver: meshes in, one .svdag file out. Triangles stream from
+// the readers in two passes (bounds, then voxels); the voxels and the DAG are
+// in memory until the out-of-core build lands (docs/architecture.md).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -15,10 +16,12 @@ struct BuildOptions {
   std::string mode = "conservative";  // see pipeline/voxelize.h
   std::string fill = "surface";
   int threads = 0;  // 0: one per core
+  bool skipBad = false;  // drop bad triangles (and count them) instead of failing
 };
 
 struct BuildReport {
   uint64_t triangles = 0;
+  uint64_t skippedTriangles = 0;
   uint64_t voxels = 0;
   uint64_t svoNodes = 0;
   uint64_t dagNodes = 0;
