@@ -3,6 +3,7 @@
 // open-addressing hash map from brick key to 64-bit mask. Writes that fall
 // into the brick written last skip the lookup, which is the common case
 // when a triangle's voxels are walked column by column.
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -25,7 +26,14 @@ class BrickMap {
   void setKey(uint64_t key) {
     const uint64_t brick = brickKeyOfVoxel(key);
     if (brick != lastKey_) {
-      lastSlot_ = &find(brick);
+      // A small direct-mapped cache of recent bricks: neighbouring columns
+      // and triangles come back to the same few bricks.
+      const size_t line = brick & (kRecent - 1);
+      if (recentKeys_[line] != brick) {
+        recentSlots_[line] = &find(brick);
+        recentKeys_[line] = brick;
+      }
+      lastSlot_ = recentSlots_[line];
       lastKey_ = brick;
     }
     lastSlot_->mask |= uint64_t{1} << brickBitOfVoxel(key);
@@ -46,10 +54,17 @@ class BrickMap {
 
  private:
   static constexpr uint64_t kEmpty = ~uint64_t{0};  // not a brick key: keys use at most 57 bits
+  static constexpr size_t kRecent = 512;
 
   // The Morton key's low bits themselves: bricks near in space land in
   // nearby slots, so a triangle's writes stay in a few cache lines. Mixing in
   // a little of the high bits keeps far-apart regions from piling up.
+  static std::array<uint64_t, kRecent> filledWithEmpty() {
+    std::array<uint64_t, kRecent> keys;
+    keys.fill(kEmpty);
+    return keys;
+  }
+
   static uint64_t mix(uint64_t k) { return k ^ (k >> 29); }
 
   Brick& find(uint64_t key) {
@@ -75,10 +90,13 @@ class BrickMap {
       while (slots_[i].key != kEmpty) i = (i + 1) & mask;
       slots_[i] = b;
     }
-    lastKey_ = kEmpty;  // the cached slot moved
+    lastKey_ = kEmpty;  // the cached slots moved
+    recentKeys_.fill(kEmpty);
   }
 
   std::vector<Brick> slots_;
+  std::array<uint64_t, kRecent> recentKeys_ = filledWithEmpty();
+  std::array<Brick*, kRecent> recentSlots_{};
   size_t count_ = 0;
   uint64_t lastKey_ = kEmpty;
   Brick* lastSlot_ = nullptr;

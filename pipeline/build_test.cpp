@@ -72,6 +72,38 @@ TEST(Build, TriangleOrderDoesNotChangeTheBytes) {
   for (const auto& p : {inOrder, a, b}) std::filesystem::remove(p);
 }
 
+TEST(Build, ThreadCountAndModeAreHonoured) {
+  const std::string in = scratch("threads.ply");
+  writeBinaryPly(sphere(60, 90), in);
+  std::vector<std::vector<char>> outputs;
+  for (int threads : {1, 2, 3}) {
+    const std::string out = scratch("threads-" + std::to_string(threads) + ".svdag");
+    BuildOptions o = optionsFor({in}, out, 9);
+    o.threads = threads;
+    buildInMemory(o);
+    outputs.push_back(bytesOf(out));
+    std::filesystem::remove(out);
+  }
+  EXPECT_EQ(outputs[0], outputs[1]);
+  EXPECT_EQ(outputs[0], outputs[2]);
+  // Solid fill across thread shares: the crossings of one ray meet again.
+  const std::string solidOut = scratch("solid.svdag");
+  BuildOptions solid = optionsFor({in}, solidOut, 7);
+  solid.fill = "solid";
+  solid.threads = 2;
+  const BuildReport twoThreads = buildInMemory(solid);
+  std::filesystem::remove(solidOut);
+  solid.threads = 1;
+  const BuildReport oneThread = buildInMemory(solid);
+  EXPECT_EQ(twoThreads.voxels, oneThread.voxels);
+  EXPECT_GT(oneThread.voxels, 500000u);  // the interior of a 128^3 grid's sphere; HardCases checks the volume
+  BuildOptions bad = optionsFor({in}, solidOut, 7);
+  bad.mode = "fastest";
+  EXPECT_THROW(buildInMemory(bad), Error);
+  std::filesystem::remove(in);
+  std::filesystem::remove(solidOut);
+}
+
 TEST(Build, VoxelSizeChoosesTheDepth) {
   const std::string in = scratch("vs.ply"), out = scratch("vs.svdag");
   writeBinaryPly(sphere(10, 16), in);

@@ -206,6 +206,44 @@ struct PlaneTest {
   }
 };
 
+// The eight tests of one cell along a column, as linear functions of the
+// cell's coordinate along the column that must all be >= 0: the plane's two
+// (its low corner below, its high corner above), and three edge functions of
+// each of the two side projections.
+struct ColumnConstraints {
+  double base[8], slope[8], error[8];
+
+  ColumnConstraints(const PlaneTest::Column& plane, const SquareTest::Line& bc, const SquareTest::Line& ca, double farthest) {
+    // plane: low(pc) <= 0 and high(pc) >= 0, with value = base + slope * (pc - offsetC)
+    const double planeError = kTolerance * (plane.error + plane.errorC * (farthest + std::abs(plane.offsetC) + 1));
+    base[0] = -(plane.base - plane.slope * plane.offsetC + plane.minOffset), slope[0] = -plane.slope, error[0] = planeError;
+    base[1] = plane.base - plane.slope * plane.offsetC + plane.maxOffset, slope[1] = plane.slope, error[1] = planeError;
+    const SquareTest::Line* lines[2] = {&bc, &ca};
+    for (int l = 0; l < 2; ++l)
+      for (int i = 0; i < 3; ++i) {
+        double* b = &base[2 + 3 * l + i];
+        if (lines[l]->always) {
+          *b = 1, slope[2 + 3 * l + i] = 0, error[2 + 3 * l + i] = 0;  // trivially satisfied
+        } else {
+          *b = lines[l]->base[i], slope[2 + 3 * l + i] = lines[l]->slope[i];
+          error[2 + 3 * l + i] = lines[l]->errorBase[i] + lines[l]->errorSlope[i] * farthest;
+        }
+      }
+    // The rounding of base - slope * offsetC above is covered: planeError
+    // counts |offsetC| once more than the per-cell form does.
+  }
+
+  Decision at(double pc, bool maybe) const {
+    bool out = false;
+    for (int k = 0; k < 8; ++k) {
+      const double f = base[k] + slope[k] * pc;
+      out |= f < -error[k];
+      maybe |= f <= error[k];
+    }
+    return out ? Decision::Out : maybe ? Decision::Maybe : Decision::In;
+  }
+};
+
 struct CellRange {
   int64_t lo[3], hi[3];
   bool empty() const { return lo[0] > hi[0] || lo[1] > hi[1] || lo[2] > hi[2]; }
@@ -336,40 +374,42 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   const SquareTest testBC(v, b, c, sign[a]);
   const SquareTest testCA(v, c, a, sign[b]);
   const PlaneTest plane(v, n);
-  const double planeOffset = dot(n, v[0]);
-  const double margin = exactOnly ? 1.0 : 1e-9;  // widening of each column's span along c
+  // The plane's height along c over a column is linear in (pa, pb); its
+  // extremes over the column's square are at corners. Approximate is enough
+  // here: the margin only widens the candidates, the tests decide them.
+  const double ga = -n[a] / n[c], gb = -n[b] / n[c], t0 = dot(n, v[0]) / n[c];
+  const double lowCorner = std::min(0.0, ga) + std::min(0.0, gb), highCorner = std::max(0.0, ga) + std::max(0.0, gb);
+  const double margin = exactOnly ? 1.0 : 1e-9;
+  const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
     for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
       const Decision column = exactOnly ? Decision::Maybe : columnTest.at(double(pa), double(pb));
       if (column == Decision::Out) continue;
-      double lo = INFINITY, hi = -INFINITY;
-      for (int corner = 0; corner < 4; ++corner) {
-        const double t = (planeOffset - n[a] * double(pa + (corner & 1)) - n[b] * double(pb + (corner >> 1))) / n[c];
-        lo = std::min(lo, t);
-        hi = std::max(hi, t);
-      }
+      const double t = t0 + ga * double(pa) + gb * double(pb);
+      const double lo = t + lowCorner, hi = t + highCorner;
       const double widen = margin * (1 + std::abs(lo) + std::abs(hi));
       const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
       const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
+      if (first > last) continue;
       cell[a] = pa;
       cell[b] = pb;
-      stats_.candidatePairs += uint64_t(std::max<int64_t>(0, last - first + 1));
+      stats_.candidatePairs += uint64_t(last - first + 1);
       if (exactOnly) {
         for (int64_t pc = first; pc <= last; ++pc) cell[c] = pc, exact(cell);
         continue;
       }
-      // Along the column only pc varies: fix everything else once.
-      const PlaneTest::Column planeColumn = plane.column(cell, c);
-      const SquareTest::Line lineBC = testBC.fix(true, double(pb));
-      const SquareTest::Line lineCA = testCA.fix(false, double(pa));
+      // Along the column only pc varies: every test is f(pc) = base + slope * pc
+      // that must be >= 0, with an error bound taken at the column's far end.
+      const ColumnConstraints constraints(plane.column(cell, c), testBC.fix(true, double(pb)), testCA.fix(false, double(pa)),
+                                          double(std::max(std::abs(first), std::abs(last))));
+      const bool columnMaybe = column == Decision::Maybe;
       const uint64_t columnKey = spreadBits3(uint64_t(pa)) << a | spreadBits3(uint64_t(pb)) << b;
-      for (int64_t pc = first; pc <= last; ++pc) {
-        Decision d = both(column, planeColumn.at(pc));
-        if (d != Decision::Out) d = both(d, lineBC.at(double(pc)));
-        if (d != Decision::Out) d = both(d, lineCA.at(double(pc)));
+      uint64_t keyC = spreadBits3(uint64_t(first)) << c;
+      for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
+        const Decision d = constraints.at(double(pc), columnMaybe);
         if (d == Decision::In) {
-          bricks_.setKey(columnKey | spreadBits3(uint64_t(pc)) << c);
+          bricks_.setKey(columnKey | keyC);
         } else if (d == Decision::Maybe) {
           cell[c] = pc;
           exact(cell);
