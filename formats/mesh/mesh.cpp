@@ -24,7 +24,7 @@ void writeBinaryPly(const TriangleMesh& mesh, const std::string& path) {
   AtomicFileWriter out(path);
   const std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(mesh.vertices.size()) +
                              "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
-                             std::to_string(mesh.triangles.size()) + "\nproperty list uchar int vertex_indices\nend_header\n";
+                             std::to_string(mesh.triangles.size()) + "\nproperty list uchar uint vertex_indices\nend_header\n";
   out.write(header.data(), header.size());
   for (const auto& v : mesh.vertices) {
     const float f[3] = {float(v[0]), float(v[1]), float(v[2])};
@@ -32,7 +32,7 @@ void writeBinaryPly(const TriangleMesh& mesh, const std::string& path) {
   }
   for (const auto& t : mesh.triangles) {
     const uint8_t n = 3;
-    const int32_t idx[3] = {int32_t(t[0]), int32_t(t[1]), int32_t(t[2])};
+    const uint32_t idx[3] = {t[0], t[1], t[2]};
     out.write(&n, 1);
     out.write(idx, sizeof idx);
   }
