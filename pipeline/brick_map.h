@@ -1,8 +1,10 @@
 #pragma once
 // Voxels collected into bricks while a stage writes them in any order: an
-// open-addressing hash map from brick key to 64-bit mask. Writes that fall
-// into the brick written last skip the lookup, which is the common case
-// when a triangle's voxels are walked column by column.
+// open-addressing hash map from brick key to 64-bit mask, behind a small
+// direct-mapped cache of whole bricks. Writes that hit the cache touch only
+// it (64 KiB, stays in L2); a brick reaches the big table once, when it is
+// evicted. Neighbouring triangles and columns write the same few bricks, so
+// most writes hit.
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -18,6 +20,7 @@ class BrickMap {
     size_t capacity = 1024;
     while (capacity < expectedBricks * 2) capacity *= 2;
     slots_.assign(capacity, Brick{kEmpty, 0});
+    cache_.fill(Brick{kEmpty, 0});
   }
 
   void set(int64_t x, int64_t y, int64_t z) { setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})); }
@@ -25,24 +28,19 @@ class BrickMap {
   // The voxel with this Morton key.
   void setKey(uint64_t key) {
     const uint64_t brick = brickKeyOfVoxel(key);
-    if (brick != lastKey_) {
-      // A small direct-mapped cache of recent bricks: neighbouring columns
-      // and triangles come back to the same few bricks.
-      const size_t line = brick & (kRecent - 1);
-      if (recentKeys_[line] != brick) {
-        recentSlots_[line] = &find(brick);
-        recentKeys_[line] = brick;
-      }
-      lastSlot_ = recentSlots_[line];
-      lastKey_ = brick;
+    // Low key bits interleave x, y and z: nearby bricks use different lines.
+    Brick& line = cache_[brick & (kCacheLines - 1)];
+    if (line.key != brick) {
+      if (line.key != kEmpty) store(line);
+      line = {brick, 0};
     }
-    lastSlot_->mask |= uint64_t{1} << brickBitOfVoxel(key);
+    line.mask |= uint64_t{1} << brickBitOfVoxel(key);
   }
-
-  size_t size() const { return count_; }
 
   // The bricks in canonical (sorted) order; the map is left empty.
   std::vector<Brick> takeSorted() {
+    for (Brick& line : cache_)
+      if (line.key != kEmpty) store(line), line = {kEmpty, 0};
     std::vector<Brick> out;
     out.reserve(count_);
     for (const Brick& b : slots_)
@@ -54,28 +52,25 @@ class BrickMap {
 
  private:
   static constexpr uint64_t kEmpty = ~uint64_t{0};  // not a brick key: keys use at most 57 bits
-  static constexpr size_t kRecent = 512;
+  static constexpr size_t kCacheLines = 4096;
 
   // The Morton key's low bits themselves: bricks near in space land in
-  // nearby slots, so a triangle's writes stay in a few cache lines. Mixing in
-  // a little of the high bits keeps far-apart regions from piling up.
-  static std::array<uint64_t, kRecent> filledWithEmpty() {
-    std::array<uint64_t, kRecent> keys;
-    keys.fill(kEmpty);
-    return keys;
-  }
-
+  // nearby slots. Mixing in a little of the high bits keeps far-apart
+  // regions from piling up.
   static uint64_t mix(uint64_t k) { return k ^ (k >> 29); }
 
-  Brick& find(uint64_t key) {
+  void store(const Brick& brick) {
     if ((count_ + 1) * 2 > slots_.size()) grow();
     const size_t mask = slots_.size() - 1;
-    for (size_t i = mix(key) & mask;; i = (i + 1) & mask) {
-      if (slots_[i].key == key) return slots_[i];
+    for (size_t i = mix(brick.key) & mask;; i = (i + 1) & mask) {
+      if (slots_[i].key == brick.key) {
+        slots_[i].mask |= brick.mask;
+        return;
+      }
       if (slots_[i].key == kEmpty) {
-        slots_[i].key = key;
+        slots_[i] = brick;
         ++count_;
-        return slots_[i];
+        return;
       }
     }
   }
@@ -90,16 +85,11 @@ class BrickMap {
       while (slots_[i].key != kEmpty) i = (i + 1) & mask;
       slots_[i] = b;
     }
-    lastKey_ = kEmpty;  // the cached slots moved
-    recentKeys_.fill(kEmpty);
   }
 
   std::vector<Brick> slots_;
-  std::array<uint64_t, kRecent> recentKeys_ = filledWithEmpty();
-  std::array<Brick*, kRecent> recentSlots_{};
+  std::array<Brick, kCacheLines> cache_;
   size_t count_ = 0;
-  uint64_t lastKey_ = kEmpty;
-  Brick* lastSlot_ = nullptr;
 };
 
 }  // namespace svodag

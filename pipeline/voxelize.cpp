@@ -7,6 +7,10 @@
 #include <mutex>
 #include <thread>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "core/error.h"
 #include "pipeline/exact_predicates.h"
 
@@ -91,163 +95,114 @@ int exactNormalSign(const Vec3 v[3], int axis) {
   return exactOrientation2d(v[0][a], v[0][b], v[1][a], v[1][b], v[2][a], v[2][b]);
 }
 
-// Edge functions of the triangle projected onto axes (a, b) for unit squares
-// (Schwarz and Seidel 2010, 3.1): the square at (pa, pb) touches the
-// projection iff all three are >= 0. `orientation` is the exact sign of the
-// normal along the third axis; 0 (the triangle stands on the plane) passes
-// every square, which is right: those edge axes are then parallel to the normal.
-struct SquareTest {
-  double na[3], nb[3], d[3], scale[3];
-  bool always;
-
-  SquareTest(const Vec3 v[3], int a, int b, int orientation) : always(orientation == 0) {
-    for (int i = 0; i < 3; ++i) {
-      const Vec3 e = sub(v[(i + 1) % 3], v[i]);
-      na[i] = -e[b] * orientation;
-      nb[i] = e[a] * orientation;
-      d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]) + std::max(0.0, na[i]) + std::max(0.0, nb[i]);
-      scale[i] = std::abs(na[i]) * (std::abs(v[i][a]) + 1) + std::abs(nb[i]) * (std::abs(v[i][b]) + 1);
-    }
-  }
-  // The three edge functions along a line of squares where one coordinate
-  // is fixed (`fixFirst`: pa fixed, pb varies; otherwise pb fixed, pa varies):
-  // value = base + slope * t, with its error bound split the same way.
-  struct Line {
-    double base[3], slope[3], errorBase[3], errorSlope[3];
-    bool always;
-    Decision at(double t) const {
-      if (always) return Decision::In;
-      Decision result = Decision::In;
-      for (int i = 0; i < 3; ++i) {
-        result = both(result, decide(base[i] + slope[i] * t, errorBase[i] + errorSlope[i] * std::abs(t)));
-        if (result == Decision::Out) break;
-      }
-      return result;
-    }
-  };
-  Line fix(bool fixFirst, double value) const {
-    Line line{};
-    line.always = always;
-    for (int i = 0; i < 3; ++i) {
-      const double fixedCoefficient = fixFirst ? na[i] : nb[i], freeCoefficient = fixFirst ? nb[i] : na[i];
-      line.base[i] = fixedCoefficient * value + d[i];
-      line.slope[i] = freeCoefficient;
-      line.errorBase[i] = kTolerance * (scale[i] + std::abs(fixedCoefficient * value));
-      line.errorSlope[i] = kTolerance * std::abs(freeCoefficient);
-    }
-    return line;
-  }
-
-  Decision at(double pa, double pb) const {
-    if (always) return Decision::In;
-    Decision result = Decision::In;
-    for (int i = 0; i < 3; ++i) {
-      const double value = na[i] * pa + nb[i] * pb + d[i];
-      const double error = kTolerance * (scale[i] + std::abs(na[i] * pa) + std::abs(nb[i] * pb));
-      result = both(result, decide(value, error));
-      if (result == Decision::Out) break;
-    }
-    return result;
-  }
-};
-
-// Does the triangle's plane pass through the closed cube at `cell`? The
-// plane meets the cube iff n.(corner - v0) takes both signs (or 0) over its
-// corners. `normalError` bounds the rounding in the computed normal.
-struct PlaneTest {
-  Vec3 n, v0, normalError;
-  double minOffset = 0, maxOffset = 0;
-
-  PlaneTest(const Vec3 v[3], const Vec3& normal) : n(normal), v0(v[0]) {
-    const Vec3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]);
-    for (int k = 0; k < 3; ++k) {
-      const int a = (k + 1) % 3, b = (k + 2) % 3;
-      normalError[k] = std::abs(n[k]) + std::abs(e1[a] * e2[b]) + std::abs(e1[b] * e2[a]);
-      minOffset += std::min(0.0, n[k]);
-      maxOffset += std::max(0.0, n[k]);
-    }
-  }
-  // The plane test along the column of cells at `cell` (the coordinate c is ignored).
-  struct Column {
-    double base, slope, offsetC, error, errorC, minOffset, maxOffset;
-    Decision at(int64_t pc) const {
-      const double offset = double(pc) - offsetC;
-      const double value = base + slope * offset;
-      const double e = kTolerance * (error + errorC * (std::abs(offset) + 1));
-      const double low = value + minOffset, high = value + maxOffset;
-      if (low > e || high < -e) return Decision::Out;
-      if (low < -e && high > e) return Decision::In;
-      return Decision::Maybe;
-    }
-  };
-  Column column(const int64_t cell[3], int c) const {
-    Column col{0, n[c], v0[c], 0, normalError[c], minOffset, maxOffset};
-    for (int k = 0; k < 3; ++k) {
-      if (k == c) continue;
-      const double offset = double(cell[k]) - v0[k];
-      col.base += n[k] * offset;
-      col.error += normalError[k] * (std::abs(offset) + 1);
-    }
-    return col;
-  }
-
-  Decision at(const int64_t cell[3]) const {
-    double base = 0, error = 0;
-    for (int k = 0; k < 3; ++k) {
-      const double offset = double(cell[k]) - v0[k];
-      base += n[k] * offset;
-      error += normalError[k] * (std::abs(offset) + 1);
-    }
-    error *= kTolerance;
-    const double low = base + minOffset, high = base + maxOffset;
-    if (low > error || high < -error) return Decision::Out;
-    if (low < -error && high > error) return Decision::In;
-    return Decision::Maybe;
-  }
-};
-
-// The eight tests of one cell along a column, as linear functions of the
-// cell's coordinate along the column that must all be >= 0: the plane's two
-// (its low corner below, its high corner above), and three edge functions of
-// each of the two side projections.
-struct ColumnConstraints {
-  double base[8], slope[8], error[8];
-
-  ColumnConstraints(const PlaneTest::Column& plane, const SquareTest::Line& bc, const SquareTest::Line& ca, double farthest) {
-    // plane: low(pc) <= 0 and high(pc) >= 0, with value = base + slope * (pc - offsetC)
-    const double planeError = kTolerance * (plane.error + plane.errorC * (farthest + std::abs(plane.offsetC) + 1));
-    base[0] = -(plane.base - plane.slope * plane.offsetC + plane.minOffset), slope[0] = -plane.slope, error[0] = planeError;
-    base[1] = plane.base - plane.slope * plane.offsetC + plane.maxOffset, slope[1] = plane.slope, error[1] = planeError;
-    const SquareTest::Line* lines[2] = {&bc, &ca};
-    for (int l = 0; l < 2; ++l)
-      for (int i = 0; i < 3; ++i) {
-        double* b = &base[2 + 3 * l + i];
-        if (lines[l]->always) {
-          *b = 1, slope[2 + 3 * l + i] = 0, error[2 + 3 * l + i] = 0;  // trivially satisfied
-        } else {
-          *b = lines[l]->base[i], slope[2 + 3 * l + i] = lines[l]->slope[i];
-          error[2 + 3 * l + i] = lines[l]->errorBase[i] + lines[l]->errorSlope[i] * farthest;
-        }
-      }
-    // The rounding of base - slope * offsetC above is covered: planeError
-    // counts |offsetC| once more than the per-cell form does.
-  }
-
-  Decision at(double pc, bool maybe) const {
-    bool out = false;
-    for (int k = 0; k < 8; ++k) {
-      const double f = base[k] + slope[k] * pc;
-      out |= f < -error[k];
-      maybe |= f <= error[k];
-    }
-    return out ? Decision::Out : maybe ? Decision::Maybe : Decision::In;
-  }
-};
-
 struct CellRange {
   int64_t lo[3], hi[3];
   bool empty() const { return lo[0] > hi[0] || lo[1] > hi[1] || lo[2] > hi[2]; }
 };
+
+// Every test of the conservative fast path for one triangle, as affine
+// functions of the cell (pa, pb, pc) that must all be >= 0 for the cell to
+// touch the triangle:
+//   column tests  the three edge functions of the projection onto (a, b)
+//   cell tests    the plane's two (its low corner below it, its high corner
+//                 above) and the three edge functions of each of the two
+//                 other projections (Schwarz and Seidel 2010, 3.1)
+// Each has one error bound for the whole triangle, taken at the far corner
+// of its cell range: a value beyond +-bound has the sign of the exact value.
+struct TriangleConstraints {
+  // column: f = colA * pa + colB * pb + colK
+  double colA[3], colB[3], colK[3], colError[3];
+  bool columnAlways;
+  // cell: f = K + A * pa + B * pb + C * pc
+  double K[8], A[8], B[8], C[8], error[8];
+  double normalError[3];
+
+  TriangleConstraints(const Vec3 v[3], const Vec3& n, const int sign[3], int a, int b, int c, const CellRange& range) {
+    double far[3];
+    for (int k = 0; k < 3; ++k) far[k] = double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1);
+    // Edge functions of the projection onto (p, q) with orientation s, as
+    // f = np * P + nq * Q + d (P, Q the cell's coordinates on axes p, q).
+    auto edges = [&](int p, int q, int s, double np[3], double nq[3], double d[3], double err[3]) {
+      for (int i = 0; i < 3; ++i) {
+        const Vec3 e = sub(v[(i + 1) % 3], v[i]);
+        np[i] = -e[q] * s;
+        nq[i] = e[p] * s;
+        d[i] = -(np[i] * v[i][p] + nq[i] * v[i][q]) + std::max(0.0, np[i]) + std::max(0.0, nq[i]);
+        err[i] = kTolerance * (std::abs(np[i]) * (std::abs(v[i][p]) + far[p] + 1) + std::abs(nq[i]) * (std::abs(v[i][q]) + far[q] + 1));
+        if (s == 0) np[i] = 0, nq[i] = 0, d[i] = 1, err[i] = 0;  // standing on the plane: always passes
+      }
+    };
+    edges(a, b, sign[c], colA, colB, colK, colError);
+    columnAlways = sign[c] == 0;
+
+    // The plane: low = n.(cell - v0) + sum min(0, n_k) <= 0 and high = ... + sum max(0, n_k) >= 0.
+    const Vec3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]);
+    double planeError = 0, minOffset = 0, maxOffset = 0;
+    for (int k = 0; k < 3; ++k) {
+      const int p = (k + 1) % 3, q = (k + 2) % 3;
+      normalError[k] = std::abs(n[k]) + std::abs(e1[p] * e2[q]) + std::abs(e1[q] * e2[p]);
+      planeError += normalError[k] * (std::abs(v[0][k]) + far[k] + 1);
+      minOffset += std::min(0.0, n[k]);
+      maxOffset += std::max(0.0, n[k]);
+    }
+    const double nv0 = dot(n, v[0]);
+    K[0] = nv0 - minOffset, A[0] = -n[a], B[0] = -n[b], C[0] = -n[c];
+    K[1] = maxOffset - nv0, A[1] = n[a], B[1] = n[b], C[1] = n[c];
+    error[0] = error[1] = kTolerance * planeError;
+
+    // Projection onto (b, c): P = pb, Q = pc. Projection onto (c, a): P = pc, Q = pa.
+    double np[3], nq[3], d[3], err[3];
+    edges(b, c, sign[a], np, nq, d, err);
+    for (int i = 0; i < 3; ++i) K[2 + i] = d[i], A[2 + i] = 0, B[2 + i] = np[i], C[2 + i] = nq[i], error[2 + i] = err[i];
+    edges(c, a, sign[b], np, nq, d, err);
+    for (int i = 0; i < 3; ++i) K[5 + i] = d[i], A[5 + i] = nq[i], B[5 + i] = 0, C[5 + i] = np[i], error[5 + i] = err[i];
+  }
+
+  Decision column(double pa, double pb) const {
+    if (columnAlways) return Decision::In;
+    Decision result = Decision::In;
+    for (int i = 0; i < 3; ++i) result = both(result, decide(colA[i] * pa + colB[i] * pb + colK[i], colError[i]));
+    return result;
+  }
+
+  void columnBases(double pa, double pb, double base[8]) const {
+    for (int k = 0; k < 8; ++k) base[k] = K[k] + A[k] * pa + B[k] * pb;
+  }
+
+  // The plane's two constraints decide the cell's place in the column: with
+  // a rigorous bound on the plane's height there, the caller knows which cells
+  // the plane surely touches, and asks this only for them.
+  Decision planeCell(const double base[8], double pc) const {
+    Decision result = Decision::In;
+    for (int k = 0; k < 2; ++k) result = both(result, decide(base[k] + C[k] * pc, error[k]));
+    return result;
+  }
+
+  // The six edge constraints of the two side projections (k = 2..7).
+  Decision edgeCell(const double base[8], double pc, bool maybe) const {
+#if defined(__SSE2__)
+    const __m128d t = _mm_set1_pd(pc);
+    __m128d out = _mm_setzero_pd(), unsure = _mm_setzero_pd();
+    for (int k = 2; k < 8; k += 2) {
+      const __m128d f = _mm_add_pd(_mm_loadu_pd(base + k), _mm_mul_pd(_mm_loadu_pd(C + k), t));
+      const __m128d e = _mm_loadu_pd(error + k);
+      out = _mm_or_pd(out, _mm_cmplt_pd(f, _mm_sub_pd(_mm_setzero_pd(), e)));
+      unsure = _mm_or_pd(unsure, _mm_cmple_pd(f, e));
+    }
+    if (_mm_movemask_pd(out)) return Decision::Out;
+    return maybe || _mm_movemask_pd(unsure) ? Decision::Maybe : Decision::In;
+#else
+    bool out = false;
+    for (int k = 2; k < 8; ++k) {
+      const double f = base[k] + C[k] * pc;
+      out |= f < -error[k];
+      maybe |= f <= error[k];
+    }
+    return out ? Decision::Out : maybe ? Decision::Maybe : Decision::In;
+#endif
+  }
+};
+
 
 // Cells whose closed cube meets the triangle's bounding box (exact: a
 // coordinate exactly on the grid plane k touches cells k-1 and k).
@@ -370,25 +325,32 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // bounds each column's cells along c, the projection onto (a, b) decides
   // the column, the other two projections and the plane decide each cell.
   const int a = (c + 1) % 3, b = (c + 2) % 3;
-  const SquareTest columnTest(v, a, b, sign[c]);
-  const SquareTest testBC(v, b, c, sign[a]);
-  const SquareTest testCA(v, c, a, sign[b]);
-  const PlaneTest plane(v, n);
+  const TriangleConstraints tests(v, n, sign, a, b, c, range);
   // The plane's height along c over a column is linear in (pa, pb); its
-  // extremes over the column's square are at corners. Approximate is enough
-  // here: the margin only widens the candidates, the tests decide them.
+  // extremes over the column's square are at corners. The candidates are
+  // widened by the rounding the computed normal can carry (large only for
+  // slivers); the tests then decide each candidate rigorously.
   const double ga = -n[a] / n[c], gb = -n[b] / n[c], t0 = dot(n, v[0]) / n[c];
   const double lowCorner = std::min(0.0, ga) + std::min(0.0, gb), highCorner = std::max(0.0, ga) + std::max(0.0, gb);
+  double normalError = 0, extent = 0;
+  for (int k = 0; k < 3; ++k) {
+    normalError += tests.normalError[k];
+    extent = std::max(extent, double(range.hi[k] - range.lo[k] + 2));
+  }
   const double margin = exactOnly ? 1.0 : 1e-9;
+  const double widenForNormal = kTolerance * normalError / std::abs(n[c]) * (extent + 1);
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
+  double base[8];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
     for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
-      const Decision column = exactOnly ? Decision::Maybe : columnTest.at(double(pa), double(pb));
+      const Decision column = exactOnly ? Decision::Maybe : tests.column(double(pa), double(pb));
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
-      const double widen = margin * (1 + std::abs(lo) + std::abs(hi));
+      // Rounding of t (a few operations on terms up to |t0|, |pa|, |pb|) and of the normal.
+      const double widen = margin * (1 + std::abs(t0) + std::abs(double(pa)) + std::abs(double(pb)) + std::abs(lo) + std::abs(hi)) +
+                           widenForNormal;
       const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
       const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       if (first > last) continue;
@@ -399,15 +361,18 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         for (int64_t pc = first; pc <= last; ++pc) cell[c] = pc, exact(cell);
         continue;
       }
-      // Along the column only pc varies: every test is f(pc) = base + slope * pc
-      // that must be >= 0, with an error bound taken at the column's far end.
-      const ColumnConstraints constraints(plane.column(cell, c), testBC.fix(true, double(pb)), testCA.fix(false, double(pa)),
-                                          double(std::max(std::abs(first), std::abs(last))));
+      tests.columnBases(double(pa), double(pb), base);
       const bool columnMaybe = column == Decision::Maybe;
+      // Cells in [sureFirst, sureLast] surely touch the plane: the exact
+      // heights lie within `widen` of lo and hi.
+      const double sureLo = std::ceil(lo + widen) - 1, sureHi = std::floor(hi - widen);
       const uint64_t columnKey = spreadBits3(uint64_t(pa)) << a | spreadBits3(uint64_t(pb)) << b;
       uint64_t keyC = spreadBits3(uint64_t(first)) << c;
       for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
-        const Decision d = constraints.at(double(pc), columnMaybe);
+        const double z = double(pc);
+        const Decision plane = z >= sureLo && z <= sureHi ? Decision::In : tests.planeCell(base, z);
+        if (plane == Decision::Out) continue;
+        const Decision d = tests.edgeCell(base, z, columnMaybe || plane == Decision::Maybe);
         if (d == Decision::In) {
           bricks_.setKey(columnKey | keyC);
         } else if (d == Decision::Maybe) {
