@@ -63,6 +63,7 @@ int runStats(const std::string& path, bool json) {
 int runExportVdb(const std::string& in, const std::string& out, bool force) {
   refuseToReplace(out, force);
   const SvdagFile file = SvdagFile::open(in);
+  checkDecodableInMemory(file.contents().dag, in, 16 + 64);  // bricks, and OpenVDB's leaf nodes
   exportVdb(decodeDag(file.contents().dag), file.contents().transform, out);
   return 0;
 }

@@ -1,7 +1,11 @@
 #include "core/dag.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <bit>
+
+#include "core/error.h"
 
 namespace svodag {
 
@@ -78,6 +82,16 @@ VoxelSet decodeDag(const DagView& dag) {
   set.depth = dag.depth;
   if (!dag.interior.empty() && !dag.interior[0].empty()) decodeNode(dag, 0, 0, 0, set.bricks);
   return set;
+}
+
+void checkDecodableInMemory(const DagView& dag, const std::string& what, double bytesPerBrick) {
+  const double bricks = double(countTree(dag).svoNodesPerLevel.back());
+  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+  const double needed = bricks * bytesPerBrick;
+  if (needed > 0.5 * memory)
+    throw Error(ErrorKind::Usage, what + ": its " + std::to_string(uint64_t(bricks)) + " bricks would need " +
+                                      std::to_string(uint64_t(needed / (1 << 30))) + " GiB to decode, more than half of this machine's " +
+                                      std::to_string(uint64_t(memory / (1 << 30))) + " GiB");
 }
 
 std::string findMinimalityFault(const DagView& dag) {

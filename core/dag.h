@@ -62,6 +62,11 @@ TreeCounts countTree(const DagView& dag);
 // The voxels, in canonical brick form. Assumes a structurally valid DAG.
 VoxelSet decodeDag(const DagView& dag);
 
+// A small file can describe 2^57 bricks. Throws Error (Usage) naming `what`
+// when decoding would need more than half of the machine's memory, at
+// `bytesPerBrick` for the brick and whatever the caller builds from it.
+void checkDecodableInMemory(const DagView& dag, const std::string& what, double bytesPerBrick);
+
 // Empty when the DAG is canonical and minimal; otherwise the first fault,
 // e.g. "level 5: node 17 is not after node 16 (levels must be sorted, unique)".
 std::string findMinimalityFault(const DagView& dag);

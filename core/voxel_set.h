@@ -32,6 +32,9 @@ void checkCanonical(const VoxelSet& set, const std::string& what);
 // Sorts bricks by key and merges duplicates (OR of masks), drops empty ones.
 void canonicalize(std::vector<Brick>& bricks);
 
+// The same for bricks already sorted by key: one linear pass.
+void mergeEqualNeighbours(std::vector<Brick>& bricks);
+
 // Builds the canonical set of the given voxel keys (any order, duplicates ok).
 VoxelSet voxelSetFromKeys(int depth, std::vector<uint64_t> voxelKeys);
 

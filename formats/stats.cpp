@@ -18,6 +18,8 @@ DagStats computeStats(const SvdagContents& file, const std::string& scratchDir) 
   stats.dagNodesPerLevel = dagNodesPerLevel(file.dag);
   stats.svoNodesPerLevel = countTree(file.dag).svoNodesPerLevel;
 
+  // The voxels, their octree and the largest encoding are held at once.
+  checkDecodableInMemory(file.dag, "the file", 16 + 16 + 40);
   const VoxelSet voxels = decodeDag(file.dag);
   {
     const Svo svo = buildSvo(voxels);

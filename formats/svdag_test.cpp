@@ -139,4 +139,20 @@ TEST(Svdag, EveryFlippedByteIsAClearError) {
   }
 }
 
+TEST(Svdag, ATinyFileOfAFullGridIsValidButNotDecodedBlindly) {
+  // Depth 21, every node full, every child the same node: 2^63 voxels in
+  // about a kilobyte. Valid and minimal; decoding it must be refused.
+  Dag full;
+  full.depth = 21;
+  full.interior.assign(19, std::vector<uint32_t>{0xff, 0, 0, 0, 0, 0, 0, 0, 0});
+  full.leaves = {~uint64_t{0}};
+  const std::string path = scratch("full.svdag");
+  writeSvdag(path, full.view(), kTransform, "{}");
+  const SvdagFile file = SvdagFile::open(path);
+  EXPECT_EQ(file.contents().voxelCount, uint64_t{1} << 63);
+  EXPECT_EQ(findMinimalityFault(file.contents().dag), "");
+  EXPECT_THROW(checkDecodableInMemory(file.contents().dag, path, 16), Error);
+  std::filesystem::remove(path);
+}
+
 }  // namespace svodag

@@ -121,6 +121,11 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
+  // Active tiles expand to voxels: refuse what would not fit in memory.
+  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+  if (double(grid->activeVoxelCount()) * 8 > 0.5 * memory)
+    throw Error(ErrorKind::Input, where + ": " + std::to_string(grid->activeVoxelCount()) +
+                                      " active voxels are more than this machine can import in memory");
   openvdb::Coord shift(0, 0, 0);
   int depth = -1;
   const auto meta = grid->getMetadata<openvdb::Int32Metadata>("svodag_depth");
@@ -132,7 +137,9 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   }
   if (depth < 0) {
     shift = box.min();
-    const int64_t extent = std::max({int64_t(box.dim().x()), int64_t(box.dim().y()), int64_t(box.dim().z())});
+    // Extents in 64 bits: a hostile grid's bounds overflow OpenVDB's int32 dim().
+    int64_t extent = 0;
+    for (int a = 0; a < 3; ++a) extent = std::max(extent, int64_t(box.max()[a]) - int64_t(box.min()[a]) + 1);
     depth = kMinDepth;
     while (depth <= kMaxDepth && (int64_t{1} << depth) < extent) ++depth;
     if (depth > kMaxDepth)

@@ -2,8 +2,6 @@
 
 #include <chrono>
 #include <filesystem>
-#include <exception>
-#include <mutex>
 #include <span>
 #include <thread>
 #include <nlohmann/json.hpp>
@@ -14,6 +12,7 @@
 #include "formats/mesh/triangle_stream.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
+#include "pipeline/parallel.h"
 #include "pipeline/reduce.h"
 #include "pipeline/voxelize.h"
 
@@ -22,27 +21,6 @@ namespace svodag {
 namespace {
 
 constexpr size_t kBatchTriangles = 65536;
-
-// Runs work(i) for i in [0, count) on `count` threads, the caller's among them;
-// the first exception is rethrown once all have stopped.
-template <class Work>
-void onThreads(int count, Work&& work) {
-  std::vector<std::thread> pool;
-  std::exception_ptr failure;
-  std::mutex failureLock;
-  auto guarded = [&](int i) {
-    try {
-      work(i);
-    } catch (...) {
-      std::lock_guard lock(failureLock);
-      if (!failure) failure = std::current_exception();
-    }
-  };
-  for (int i = 1; i < count; ++i) pool.emplace_back(guarded, i);
-  guarded(0);
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-}
 
 struct SceneScan {
   Bounds bounds;
@@ -96,7 +74,12 @@ VoxelSet voxelizeScene(const std::vector<std::string>& inputs, const ReadOptions
 nlohmann::json describeSources(const std::vector<std::string>& inputs) {
   nlohmann::json sources = nlohmann::json::array();
   for (const std::string& path : inputs)
-    sources.push_back({{"file", std::filesystem::path(path).filename().string()}, {"bytes", std::filesystem::file_size(path)}});
+  {
+    std::error_code error;
+    const auto bytes = std::filesystem::file_size(path, error);
+    if (error) throw Error(ErrorKind::Io, path + ": cannot read its size: " + error.message());
+    sources.push_back({{"file", std::filesystem::path(path).filename().string()}, {"bytes", bytes}});
+  }
   return sources;
 }
 
@@ -135,6 +118,9 @@ BuildReport buildInMemory(const BuildOptions& options) {
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
   if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
 
+  // Parameters first: a typo must not cost a pass over the inputs.
+  const VoxelMode mode = parseMode(options.mode);
+  const Fill fill = parseFill(options.fill);
   const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   ReadOptions read;
   read.skipBad = options.skipBad;
@@ -150,9 +136,11 @@ BuildReport buildInMemory(const BuildOptions& options) {
   }
 
   VoxelizeStats voxelizeStats;
-  const VoxelSet voxels = voxelizeScene(options.inputs, read, transform, depth, parseMode(options.mode), parseFill(options.fill),
-                                        threads, voxelizeStats);
-  if (voxels.bricks.empty()) throw Error(ErrorKind::Input, sceneName + ": no voxels (the mesh lies outside the grid)");
+  const VoxelSet voxels = voxelizeScene(options.inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
+  if (voxels.bricks.empty())
+    throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
+                                                                        std::to_string(voxelizeStats.openRays) + " rays met it an odd number of times)"
+                                                                  : ": no voxels (the mesh lies outside the grid)"));
   BuildReport report;
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;

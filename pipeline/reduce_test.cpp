@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <map>
 #include <set>
 
@@ -70,14 +71,17 @@ TEST(Reduce, CollidingHashGivesTheSameDag) {
   EXPECT_EQ(reduceToDag(svo, weakHash), reference);
 }
 
-TEST(Reduce, LevelsAreSortedSoBytesDependOnlyOnVoxels) {
-  const VoxelSet set = testing::randomSurfaceVoxels(8, 21);
-  const Dag dag = reduceToDag(buildSvo(set));
+TEST(Reduce, LevelsAreSortedStrictly) {
+  // Strict order per level is what makes the bytes a function of the voxels
+  // alone (Build.TriangleOrderDoesNotChangeTheBytes checks it end to end).
+  const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(8, 21)));
   for (size_t i = 1; i < dag.leaves.size(); ++i) EXPECT_LT(dag.leaves[i - 1], dag.leaves[i]);
-  // Equal voxel sets reached by different routes give equal DAGs.
-  std::vector<uint64_t> keys = voxelKeys(set);
-  std::reverse(keys.begin(), keys.end());
-  EXPECT_EQ(reduceToDag(buildSvo(voxelSetFromKeys(8, keys))), dag);
+  for (const auto& words : dag.interior) {
+    std::vector<std::vector<uint32_t>> nodes;
+    for (size_t at = 0; at < words.size(); at += 1 + std::popcount(words[at] & 0xff))
+      nodes.emplace_back(words.begin() + at, words.begin() + at + 1 + std::popcount(words[at] & 0xff));
+    for (size_t i = 1; i < nodes.size(); ++i) EXPECT_LT(nodes[i - 1], nodes[i]);
+  }
 }
 
 TEST(Reduce, MinimalityFaultsAreFound) {

@@ -3,9 +3,6 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
-#include <exception>
-#include <mutex>
-#include <thread>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -13,6 +10,7 @@
 
 #include "core/error.h"
 #include "pipeline/exact_predicates.h"
+#include "pipeline/parallel.h"
 
 namespace svodag {
 
@@ -47,7 +45,10 @@ WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name)
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, bounds.max[a] - bounds.min[a]);
   if (!(extent > 0)) throw Error(ErrorKind::Input, name + ": the mesh has zero extent; give --voxel-size");
-  return {bounds.min, extent / double(uint64_t{1} << depth)};
+  const WorldTransform t{bounds.min, extent / double(uint64_t{1} << depth)};
+  if (!std::isfinite(extent) || !t.isValid() || !(t.voxelSize > 0))
+    throw Error(ErrorKind::Input, name + ": the mesh's extent (" + std::to_string(extent) + ") gives no usable grid");
+  return t;
 }
 
 int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string& name) {
@@ -436,6 +437,7 @@ void Voxelizer::sample(const Vec3 v[3]) {
       nb[i] = e[a] * orientation;
       d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]);
     }
+    const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
     const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
     const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
@@ -443,7 +445,8 @@ void Voxelizer::sample(const Vec3 v[3]) {
       for (int64_t pb = first(b); pb <= last(b); ++pb) {
         const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
         if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
-        const int64_t pc = cellOfHeight((planeOffset - n[a] * ca - n[b] * cb) / n[c], n[c] > 0 ? 1 : -1, gridSize_);
+        const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
+        const int64_t pc = cellOfHeight(std::isfinite(t) ? std::clamp(t, cLo, cHi) : 0.5 * (cLo + cHi), n[c] > 0 ? 1 : -1, gridSize_);
         if (pc < 0 || pc >= gridSize_) continue;
         cell[a] = pa, cell[b] = pb, cell[c] = pc;
         ++stats_.candidatePairs;
@@ -468,6 +471,7 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
   };
   bool owns[3];
   for (int i = 0; i < 3; ++i) owns[i] = ownsEdge(*p[i], *p[(i + 1) % 3]);
+  const double zLo = std::min({v[0][2], v[1][2], v[2][2]}), zHi = std::max({v[0][2], v[1][2], v[2][2]});
   const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
   const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
   for (int64_t x = first(0); x <= last(0); ++x)
@@ -484,7 +488,10 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
         inside = side > 0 || (side == 0 && owns[i]);
       }
       if (!inside) continue;
-      crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), (planeOffset - n[0] * cx - n[1] * cy) / n[2]});
+      // The exact orientation may be non-zero where the computed n[2] is 0:
+      // keep the height within the triangle, and finite.
+      const double z = (planeOffset - n[0] * cx - n[1] * cy) / n[2];
+      crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), std::isfinite(z) ? std::clamp(z, zLo, zHi) : 0.5 * (zLo + zHi)});
       ++stats_.crossings;
     }
 }
@@ -494,16 +501,22 @@ void Voxelizer::fillSolid() {
     return l.column != r.column ? l.column < r.column : l.z < r.z;
   });
   // Centres z + 1/2 in [enter, leave) of each pair of crossings are inside.
-  for (size_t i = 0; i + 1 < crossings_.size();) {
-    if (crossings_[i].column != crossings_[i + 1].column) {
-      ++i;  // an odd crossing: the mesh is open along this ray; skip it
+  // A ray with an odd number of crossings runs through a hole of an open
+  // mesh: it is skipped whole rather than filled from a wrong pairing.
+  for (size_t i = 0; i < crossings_.size();) {
+    size_t end = i;
+    while (end < crossings_.size() && crossings_[end].column == crossings_[i].column) ++end;
+    if ((end - i) % 2 != 0) {
+      ++stats_.openRays;
+      i = end;
       continue;
     }
     const int64_t x = int64_t(crossings_[i].column / uint64_t(gridSize_)), y = int64_t(crossings_[i].column % uint64_t(gridSize_));
-    const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), 0.0, double(gridSize_)));
-    const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), 0.0, double(gridSize_)));
-    for (int64_t z = from; z < to; ++z) bricks_.set(x, y, z);
-    i += 2;
+    for (; i < end; i += 2) {
+      const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), 0.0, double(gridSize_)));
+      const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), 0.0, double(gridSize_)));
+      for (int64_t z = from; z < to; ++z) bricks_.set(x, y, z);
+    }
   }
   crossings_.clear();
   crossings_.shrink_to_fit();
@@ -518,17 +531,9 @@ VoxelSet Voxelizer::finish() {
 }
 
 VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats* total) {
-  if (total) *total = {};
-  for (Voxelizer& share : shares) {
-    if (total) {
-      total->triangles += share.stats_.triangles;
-      total->candidatePairs += share.stats_.candidatePairs;
-      total->exactTests += share.stats_.exactTests;
-      total->crossings += share.stats_.crossings;
-    }
-  }
   if (shares.empty()) throw Error(ErrorKind::Internal, "finishTogether: no voxelizers");
   Voxelizer& first = shares.front();
+  VoxelSet set;
   if (first.fill_ == Fill::Solid) {
     // Parity needs every crossing of a ray in one place.
     for (size_t i = 1; i < shares.size(); ++i) {
@@ -536,17 +541,28 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
       shares[i].crossings_.clear();
       shares[i].crossings_.shrink_to_fit();
     }
-    return first.finish();
+    set = first.finish();
+  } else {
+    // Each share's bricks are sorted: merge the runs, then OR the duplicates.
+    set = first.finish();
+    for (size_t i = 1; i < shares.size(); ++i) {
+      const VoxelSet more = shares[i].finish();
+      const size_t middle = set.bricks.size();
+      set.bricks.insert(set.bricks.end(), more.bricks.begin(), more.bricks.end());
+      std::inplace_merge(set.bricks.begin(), set.bricks.begin() + middle, set.bricks.end(),
+                         [](const Brick& a, const Brick& b) { return a.key < b.key; });
+      mergeEqualNeighbours(set.bricks);
+    }
   }
-  // Each share's bricks are sorted: merge the runs, then OR the duplicates.
-  VoxelSet set = first.finish();
-  for (size_t i = 1; i < shares.size(); ++i) {
-    const VoxelSet more = shares[i].finish();
-    const size_t middle = set.bricks.size();
-    set.bricks.insert(set.bricks.end(), more.bricks.begin(), more.bricks.end());
-    std::inplace_merge(set.bricks.begin(), set.bricks.begin() + middle, set.bricks.end(),
-                       [](const Brick& a, const Brick& b) { return a.key < b.key; });
-    canonicalize(set.bricks);  // sorted already: only merges equal keys
+  if (total) {
+    *total = {};
+    for (const Voxelizer& share : shares) {
+      total->triangles += share.stats_.triangles;
+      total->candidatePairs += share.stats_.candidatePairs;
+      total->exactTests += share.stats_.exactTests;
+      total->crossings += share.stats_.crossings;
+      total->openRays += share.stats_.openRays;
+    }
   }
   return set;
 }
@@ -567,26 +583,7 @@ VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform,
     }
     shares[share].add(batch);
   };
-  std::vector<std::thread> pool;
-  std::exception_ptr failure;
-  std::mutex failureLock;
-  for (int i = 1; i < threads; ++i)
-    pool.emplace_back([&, i] {
-      try {
-        work(i);
-      } catch (...) {
-        std::lock_guard lock(failureLock);
-        failure = std::current_exception();
-      }
-    });
-  try {
-    work(0);
-  } catch (...) {
-    std::lock_guard lock(failureLock);
-    failure = std::current_exception();
-  }
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
+  onThreads(threads, work);
   return Voxelizer::finishTogether(shares, stats);
 }
 

@@ -122,6 +122,56 @@ TEST(HardCases, ConservativeAgreesWithTheExactOracleOnAMillionPairs) {
               (unsigned long long)triangles, (unsigned long long)pairs, (unsigned long long)exactTests);
 }
 
+TEST(HardCases, SliversWhoseComputedNormalIsNoiseStillMatchTheOracle) {
+  // Area 8.2e-12: the computed normal's x part is 0 where the exact one is
+  // 2.5e-15, which once tilted the candidate window off the cell (13, 2, 4).
+  Vec3 v[3] = {{5.701676121417348, 15.779714664763816, 12.919305090643354},
+               {13.516308911754956, 2.2872539340517903, 3.5092049118495954},
+               {10.534744155444004, 7.435115192530196, 7.099498121934538}};
+  uint64_t pairs = 0;
+  EXPECT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 4)), oracle(v, 4, pairs));
+  // Many more slivers of area 1e-12 across the grid.
+  std::mt19937_64 rng(99);
+  std::uniform_real_distribution<double> u(0.0, 16.0), t(0.0, 1.0);
+  for (int i = 0; i < 3000; ++i) {
+    v[0] = {u(rng), u(rng), u(rng)}, v[1] = {u(rng), u(rng), u(rng)};
+    const double s = t(rng);
+    for (int a = 0; a < 3; ++a) v[2][a] = v[0][a] + s * (v[1][a] - v[0][a]);
+    v[2][i % 3] += 1e-12;
+    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 4)), oracle(v, 4, pairs)) << "sliver " << i;
+  }
+}
+
+TEST(HardCases, FarCoordinatesAtDepth21MatchTheOracle) {
+  // Tile-local coordinates near 2^20, where a double has 2^-32 voxel resolution.
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 6.0);
+  const Vec3 base{1048576.0 + 0.25, 1500000.0, 2000000.0 + 0.5};
+  for (int i = 0; i < 400; ++i) {
+    Vec3 v[3];
+    for (auto& p : v) p = {base[0] + u(rng), base[1] + u(rng), base[2] + u(rng)};
+    if (i % 3 == 0) v[2][2] = v[1][2] = v[0][2] = std::round(v[0][2]);  // on a grid plane
+    uint64_t pairs = 0;
+    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 21)), oracle(v, 21, pairs)) << "triangle " << i;
+  }
+}
+
+TEST(HardCases, SolidFillSkipsRaysThatCrossAnOpenMeshOddly) {
+  // One triangle: every ray through it crosses once, so nothing is inside.
+  // (Its computed normal has z = 0 where the exact one does not: no crossing
+  // height may be infinite.)
+  const TriangleMesh lone = oneTriangle({3.750712602863697, 13.638376608578426, 15.2130678671482},
+                                        {11.249287397136303, 9.361623391421574, 6.1316795790077325},
+                                        {8.954870898706124, 10.67022581393177, 9.832033891564798});
+  VoxelizeStats stats;
+  EXPECT_EQ(voxelizeMesh(lone, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(), 0u);
+  // An open box (its top removed) has no inside either.
+  TriangleMesh open = testing::box({2, 2, 2}, {12, 12, 12});
+  open.triangles.erase(open.triangles.begin() + 2, open.triangles.begin() + 4);  // the z = 12 face
+  EXPECT_EQ(voxelizeMesh(open, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(), 0u);
+  EXPECT_EQ(stats.openRays, 100u);
+}
+
 TEST(HardCases, ExactModeIsTheOracle) {
   std::mt19937_64 rng(7);
   for (int i = 0; i < 300; ++i) {
