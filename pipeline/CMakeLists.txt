@@ -6,6 +6,7 @@ target_include_directories(svodag_exact PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(svodag_exact PRIVATE CGAL::CGAL)
 
 add_library(svodag_pipeline
+  brick_map.cpp
   build.cpp
   reduce.cpp
   voxelize.cpp
