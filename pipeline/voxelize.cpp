@@ -339,19 +339,39 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     extent = std::max(extent, double(range.hi[k] - range.lo[k] + 2));
   }
   const double margin = exactOnly ? 1.0 : 1e-9;
-  const double widenForNormal = kTolerance * normalError / std::abs(n[c]) * (extent + 1);
+  // One widening for the whole triangle: the rounding of t (a few operations
+  // on terms up to |t0|, |pa|, |pb|, |t|) and of the normal.
+  const double farA = double(std::max(std::abs(range.lo[a]), std::abs(range.hi[a])) + 1);
+  const double farB = double(std::max(std::abs(range.lo[b]), std::abs(range.hi[b])) + 1);
+  const double farT = std::abs(t0) + std::abs(ga) * farA + std::abs(gb) * farB + 2;
+  const double widen = margin * (1 + std::abs(t0) + farA + farB + 2 * farT) +
+                       kTolerance * normalError / std::abs(n[c]) * (extent + 1);
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
-    for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
+    // The columns of this row that the projection onto (a, b) may touch: an
+    // approximate interval, one column wider on each side; each column in it
+    // is still decided by the rigorous test.
+    int64_t pbFirst = range.lo[b], pbLast = range.hi[b];
+    if (!exactOnly && !tests.columnAlways) {
+      double lo = double(pbFirst) - 1, hi = double(pbLast) + 1;
+      for (int i = 0; i < 3; ++i) {
+        const double constant = tests.colA[i] * double(pa) + tests.colK[i] + tests.colError[i];
+        if (tests.colB[i] > 0) lo = std::max(lo, -constant / tests.colB[i]);
+        else if (tests.colB[i] < 0) hi = std::min(hi, -constant / tests.colB[i]);
+        else if (constant < 0) lo = hi + 1;  // the whole row is out
+      }
+      if (!(lo <= hi)) continue;
+      pbFirst = std::max<int64_t>(pbFirst, int64_t(std::floor(lo)) - 1);
+      pbLast = std::min<int64_t>(pbLast, int64_t(std::ceil(hi)) + 1);
+    }
+    const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
+    for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const Decision column = exactOnly ? Decision::Maybe : tests.column(double(pa), double(pb));
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
-      // Rounding of t (a few operations on terms up to |t0|, |pa|, |pb|) and of the normal.
-      const double widen = margin * (1 + std::abs(t0) + std::abs(double(pa)) + std::abs(double(pb)) + std::abs(lo) + std::abs(hi)) +
-                           widenForNormal;
       const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
       const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       if (first > last) continue;
@@ -367,7 +387,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       // Cells in [sureFirst, sureLast] surely touch the plane: the exact
       // heights lie within `widen` of lo and hi.
       const double sureLo = std::ceil(lo + widen) - 1, sureHi = std::floor(hi - widen);
-      const uint64_t columnKey = spreadBits3(uint64_t(pa)) << a | spreadBits3(uint64_t(pb)) << b;
+      const uint64_t columnKey = rowKey | spreadBits3(uint64_t(pb)) << b;
       uint64_t keyC = spreadBits3(uint64_t(first)) << c;
       for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
         const double z = double(pc);
@@ -543,10 +563,13 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
     }
     set = first.finish();
   } else {
-    // Each share's bricks are sorted: merge the runs, then OR the duplicates.
-    set = first.finish();
+    // Each share sorts its own bricks (in parallel); then merge the runs and
+    // OR the duplicates.
+    std::vector<VoxelSet> parts(shares.size());
+    onThreads(int(shares.size()), [&](int i) { parts[i] = shares[i].finish(); });
+    set = std::move(parts[0]);
     for (size_t i = 1; i < shares.size(); ++i) {
-      const VoxelSet more = shares[i].finish();
+      const VoxelSet more = std::move(parts[i]);
       const size_t middle = set.bricks.size();
       set.bricks.insert(set.bricks.end(), more.bricks.begin(), more.bricks.end());
       std::inplace_merge(set.bricks.begin(), set.bricks.begin() + middle, set.bricks.end(),
