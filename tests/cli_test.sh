@@ -78,4 +78,22 @@ set -e
 [ $code -eq 3 ] || fail "bad mesh exited $code"
 grep -q "bad.off:6: face 0: vertex index 9 out of range (3 vertices)" "$work/err" || fail "unclear mesh error: $(cat "$work/err")"
 [ ! -e "$work/x.svdag" ] || fail "a failed build left an output"
+# --skip-bad drops the bad triangle, says so, and builds the rest
+printf 'OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 1 9\n' >"$work/one-bad.off"
+"$svodag" build "$work/one-bad.off" -o "$work/skipped.svdag" --depth 5 --skip-bad 2>"$work/err" || fail "--skip-bad build failed: $(cat "$work/err")"
+grep -q "skipped 1 bad triangles" "$work/err" || fail "--skip-bad did not report the count: $(cat "$work/err")"
+"$svodag" info "$work/skipped.svdag" | grep -q '"skipped_triangles":1' || fail "metadata lacks the skipped count"
+
+# modes and fills: thin has fewer voxels than conservative; solid fills a closed box
+"$svodag" build "$mesh" -o "$work/thin.svdag" --depth 8 --mode thin
+thin=$("$svodag" info "$work/thin.svdag" | awk '/^voxels/ {print $2}')
+conservative=$("$svodag" info "$work/a.svdag" | awk '/^voxels/ {print $2}')
+[ "$thin" -lt "$conservative" ] || fail "thin ($thin) is not smaller than conservative ($conservative)"
+printf 'OFF\n8 12 0\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n0 0 1\n1 0 1\n0 1 1\n1 1 1\n3 0 2 3\n3 0 3 1\n3 4 5 7\n3 4 7 6\n3 0 1 5\n3 0 5 4\n3 2 6 7\n3 2 7 3\n3 0 4 6\n3 0 6 2\n3 1 3 7\n3 1 7 5\n' >"$work/cube.off"
+"$svodag" build "$work/cube.off" -o "$work/cube.svdag" --depth 4 --fill solid
+[ "$("$svodag" info "$work/cube.svdag" | awk '/^voxels/ {print $2}')" -eq 4096 ] || fail "a solid unit cube at depth 4 is not 16^3 voxels"
+set +e
+"$svodag" build "$mesh" -o "$work/x.svdag" --depth 5 --mode fastest 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q "expected conservative, thin, sample or exact" "$work/err" || fail "a bad --mode: exit $code, $(cat "$work/err")"
 echo "cli_test: all checks passed"
