@@ -11,5 +11,5 @@ scans=("$top/data/bunny.ply")
 results=$(mktemp)
 trap 'rm -f "$results"' EXIT
 "$build/bench/accuracy_bench" "${scans[@]}" --depths "$depths" --threads 2 | tee "$results"
-python3 "$here/report.py" "$results" "$depths" "$top/docs/accuracy.png" >"$top/docs/accuracy.md"
+/usr/bin/python3 "$here/report.py" "$results" "$depths" "$top/docs/accuracy.png" >"$top/docs/accuracy.md"
 echo "wrote docs/accuracy.md and docs/accuracy.png" >&2
