@@ -12,19 +12,23 @@
 
 namespace svodag {
 
+void throwIoError(const std::string& where, const std::string& action, int err, std::string_view whenDiskFull) {
+  std::string message = where + ": " + action + ": " + std::strerror(err);
+  if (err == ENOSPC && !whenDiskFull.empty()) message += " (" + std::string(whenDiskFull) + ")";
+  throw Error(ErrorKind::Io, message);
+}
+
 namespace {
 
-[[noreturn]] void ioFailure(const std::string& path, const std::string& action, int err) {
-  throw Error(ErrorKind::Io, path + ": " + action + ": " + std::strerror(err) +
-                                 (err == ENOSPC ? " (the disk is full; nothing was replaced)" : ""));
-}
+// An AtomicFileWriter never leaves the target half-written.
+constexpr std::string_view kDiskFull = "the disk is full; nothing was replaced";
 
 }  // namespace
 
 AtomicFileWriter::AtomicFileWriter(std::string path) : path_(std::move(path)) {
   temporaryPath_ = path_ + ".tmp-" + std::to_string(::getpid());
   fd_ = ::open(temporaryPath_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd_ < 0) ioFailure(temporaryPath_, "cannot create", errno);
+  if (fd_ < 0) throwIoError(temporaryPath_, "cannot create", errno, kDiskFull);
 }
 
 AtomicFileWriter::~AtomicFileWriter() {
@@ -40,7 +44,7 @@ void AtomicFileWriter::write(const void* data, size_t bytes) {
     const ssize_t n = ::write(fd_, p, bytes);
     if (n < 0) {
       if (errno == EINTR) continue;
-      ioFailure(path_, "write failed at byte " + std::to_string(written_), errno);
+      throwIoError(path_, "write failed at byte " + std::to_string(written_), errno, kDiskFull);
     }
     p += n;
     bytes -= static_cast<size_t>(n);
@@ -54,17 +58,17 @@ void AtomicFileWriter::padTo(uint64_t offset) {
 }
 
 void AtomicFileWriter::commit() {
-  if (::fsync(fd_) != 0) ioFailure(path_, "flush to disk failed", errno);
+  if (::fsync(fd_) != 0) throwIoError(path_, "flush to disk failed", errno, kDiskFull);
   if (::close(fd_) != 0) {
     fd_ = -1;
     ::unlink(temporaryPath_.c_str());
-    ioFailure(path_, "close failed", errno);
+    throwIoError(path_, "close failed", errno, kDiskFull);
   }
   fd_ = -1;
   if (::rename(temporaryPath_.c_str(), path_.c_str()) != 0) {
     const int err = errno;
     ::unlink(temporaryPath_.c_str());
-    ioFailure(path_, "cannot rename the finished file into place", err);
+    throwIoError(path_, "cannot rename the finished file into place", err, kDiskFull);
   }
   // The rename itself is durable only once the directory is flushed.
   const std::string dir = std::filesystem::path(path_).parent_path().string();

@@ -5,8 +5,15 @@
 // temporary file is removed and the target is untouched.
 #include <cstdint>
 #include <string>
+#include <string_view>
 
 namespace svodag {
+
+// Throws Error(Io) "WHERE: ACTION: <strerror(err)>", followed by
+// " (WHEN_DISK_FULL)" when err is ENOSPC. Shared by every reader and writer
+// that reports a failed system call.
+[[noreturn]] void throwIoError(const std::string& where, const std::string& action, int err,
+                               std::string_view whenDiskFull = "the disk is full");
 
 class AtomicFileWriter {
  public:

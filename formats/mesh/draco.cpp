@@ -4,8 +4,6 @@
 #include <draco/compression/decode.h>
 #include <draco/mesh/mesh.h>
 
-#include <cmath>
-
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/readers.h"
 
@@ -18,8 +16,9 @@ struct DecodedDraco {
   const draco::PointAttribute* positions = nullptr;
 };
 
-DecodedDraco decodeDraco(const std::string& path) {
-  const MappedFile file(path);
+DecodedDraco decodeDraco(const MeshSource& source) {
+  const std::string& path = source.path;
+  const MappedFile file(source);
   draco::DecoderBuffer buffer;
   buffer.Init(file.begin(), file.size());
   const auto type = draco::Decoder::GetEncodedGeometryType(&buffer);
@@ -36,15 +35,24 @@ DecodedDraco decodeDraco(const std::string& path) {
   return result;
 }
 
+enum class PointFault { None, Unreadable, NotFinite };
+
 // A point's position; 2-component positions get z = 0.
-bool positionOf(const DecodedDraco& d, uint32_t point, Point3& p) {
+PointFault positionOf(const DecodedDraco& d, uint32_t point, Point3& p) {
   p = {0, 0, 0};
-  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3, p.data())) return false;
-  return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
+  // False for a data type libdraco cannot convert, or a value past the end of
+  // the attribute's buffer.
+  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3, p.data()))
+    return PointFault::Unreadable;
+  return isFinite(p) ? PointFault::None : PointFault::NotFinite;
 }
 
-[[noreturn]] void badPoint(const std::string& path, uint32_t point) {
-  throwInputError(path + ": vertex " + std::to_string(point) + ": NaN or infinite coordinate");
+[[noreturn]] void badPoint(const std::string& path, uint32_t point, PointFault fault) {
+  throwInputError(path + ": vertex " + std::to_string(point) + ": " +
+                  (fault == PointFault::Unreadable
+                       ? "its position cannot be read (the position attribute has no such value, or a data type "
+                         "that does not convert to numbers)"
+                       : "NaN or infinite coordinate"));
 }
 
 [[noreturn]] void badIndex(const std::string& path, uint32_t face, uint32_t point, uint32_t points) {
@@ -54,14 +62,15 @@ bool positionOf(const DecodedDraco& d, uint32_t point, Point3& p) {
 
 class DracoTriangleStream final : public TriangleStream {
  public:
-  DracoTriangleStream(const std::string& path, const ReadOptions& options)
-      : TriangleStream(path), decoded_(decodeDraco(path)), skipBad_(options.skipBad) {
+  DracoTriangleStream(const MeshSource& source, const ReadOptions& options)
+      : TriangleStream(source.path), decoded_(decodeDraco(source)), skipBad_(options.skipBad) {
     // The same rule as the other readers: without skipBad a bad vertex is an
     // error even when no triangle uses it.
     Point3 p;
     if (!skipBad_)
       for (uint32_t i = 0; i < decoded_.mesh->num_points(); ++i)
-        if (!positionOf(decoded_, i, p)) badPoint(this->path(), i);
+        if (const PointFault fault = positionOf(decoded_, i, p); fault != PointFault::None)
+          badPoint(this->path(), i, fault);
   }
 
   size_t next(std::vector<Triangle>& out, size_t max) override {
@@ -77,8 +86,8 @@ class DracoTriangleStream final : public TriangleStream {
         if (point >= points) {
           if (!skipBad_) badIndex(path(), face_, point, points);
           good = false;
-        } else if (!positionOf(decoded_, point, t.v[k])) {
-          if (!skipBad_) badPoint(path(), point);
+        } else if (const PointFault fault = positionOf(decoded_, point, t.v[k]); fault != PointFault::None) {
+          if (!skipBad_) badPoint(path(), point, fault);
           good = false;
         }
       }
@@ -100,17 +109,18 @@ class DracoTriangleStream final : public TriangleStream {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openDracoStream(const std::string& path, const ReadOptions& options) {
-  return std::make_unique<DracoTriangleStream>(path, options);
+std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source, const ReadOptions& options) {
+  return std::make_unique<DracoTriangleStream>(source, options);
 }
 
 TriangleMesh readDraco(const std::string& path) {
-  const DecodedDraco decoded = decodeDraco(path);
+  const DecodedDraco decoded = decodeDraco(MeshSource{path, std::nullopt});
   TriangleMesh mesh;
   const uint32_t points = decoded.mesh->num_points();
   mesh.vertices.resize(points);
   for (uint32_t i = 0; i < points; ++i)
-    if (!positionOf(decoded, i, mesh.vertices[i])) badPoint(path, i);
+    if (const PointFault fault = positionOf(decoded, i, mesh.vertices[i]); fault != PointFault::None)
+      badPoint(path, i, fault);
   mesh.triangles.reserve(decoded.mesh->num_faces());
   for (uint32_t f = 0; f < decoded.mesh->num_faces(); ++f) {
     const auto& corners = decoded.mesh->face(draco::FaceIndex(f));

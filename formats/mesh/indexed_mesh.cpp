@@ -1,6 +1,5 @@
 #include "formats/mesh/indexed_mesh.h"
 
-#include <cmath>
 #include <limits>
 
 #include "formats/mesh/readers.h"
@@ -9,8 +8,6 @@
 namespace svodag {
 
 namespace {
-
-bool isFinite(const Point3& p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
 
 // The 0-based vertex that a written index names among `count`, or -1.
 int64_t resolveIndex(IndexedMeshParser::Indexing indexing, int64_t written, uint64_t count) {
@@ -96,7 +93,7 @@ class IndexedTriangleStream final : public TriangleStream {
     }
     const Triangle t{{vertices_[static_cast<uint64_t>(a)], vertices_[static_cast<uint64_t>(b)],
                       vertices_[static_cast<uint64_t>(c)]}};
-    if (skipBad_ && !(isFinite(t.v[0]) && isFinite(t.v[1]) && isFinite(t.v[2]))) {
+    if (skipBad_ && !isFinite(t)) {
       ++skipped_;
       return;
     }

@@ -6,28 +6,29 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <cstring>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 
 namespace svodag {
 
-namespace {
-
-[[noreturn]] void ioFailure(const std::string& path, const std::string& action, int err) {
-  throw Error(ErrorKind::Io, path + ": " + action + ": " + std::strerror(err));
+MappedFile::MappedFile(const MeshSource& source) {
+  if (!source.bytes) {
+    map(source.path);
+    return;
+  }
+  data_ = source.bytes->empty() ? "" : source.bytes->data();
+  size_ = source.bytes->size();
 }
 
-}  // namespace
-
-MappedFile::MappedFile(const std::string& path) {
+void MappedFile::map(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) ioFailure(path, "cannot open for reading", errno);
+  if (fd < 0) throwIoError(path, "cannot open for reading", errno);
   struct stat st {};
   if (::fstat(fd, &st) != 0) {
     const int err = errno;
     ::close(fd);
-    ioFailure(path, "cannot read", err);
+    throwIoError(path, "cannot read", err);
   }
   if (!S_ISREG(st.st_mode)) {
     ::close(fd);
@@ -42,13 +43,14 @@ MappedFile::MappedFile(const std::string& path) {
   void* mapped = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
   const int err = errno;
   ::close(fd);  // the mapping keeps the file open
-  if (mapped == MAP_FAILED) ioFailure(path, "cannot map for reading", err);
+  if (mapped == MAP_FAILED) throwIoError(path, "cannot map for reading", err);
   data_ = static_cast<const char*>(mapped);
+  mapped_ = true;
   ::madvise(mapped, size_, MADV_SEQUENTIAL);
 }
 
 MappedFile::~MappedFile() {
-  if (size_ > 0) ::munmap(const_cast<char*>(data_), size_);
+  if (mapped_) ::munmap(const_cast<char*>(data_), size_);
 }
 
 void MappedFile::release(const char* p) {

@@ -4,13 +4,24 @@
 // stream at memory speed; pages already parsed are handed back as the parse
 // moves on, so the process does not keep the whole file resident.
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 
 namespace svodag {
 
+// What a reader reads: the file at `path`, or - when `bytes` is set - bytes
+// already in memory (the fuzzer's input), which messages name as `path`. The
+// bytes are not copied and must outlive the reader.
+struct MeshSource {
+  std::string path;
+  std::optional<std::string_view> bytes;
+};
+
 class MappedFile {
  public:
-  explicit MappedFile(const std::string& path);  // throws Error(Io)
+  // The file source.path mapped (throws Error(Io)), or a view of source.bytes.
+  explicit MappedFile(const MeshSource& source);
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
   ~MappedFile();
@@ -23,15 +34,17 @@ class MappedFile {
   // The parse has moved past `p`: drop the pages before it from this process
   // (cheap to call often; it acts once per few tens of MiB).
   void consumedUpTo(const char* p) {
-    if (static_cast<uint64_t>(p - data_) >= released_ + kReleaseStep) release(p);
+    if (mapped_ && static_cast<uint64_t>(p - data_) >= released_ + kReleaseStep) release(p);
   }
 
  private:
   static constexpr uint64_t kReleaseStep = uint64_t{64} << 20;
+  void map(const std::string& path);
   void release(const char* p);
 
   const char* data_ = nullptr;
   uint64_t size_ = 0;
+  bool mapped_ = false;  // data_ is a mapping of size_ bytes that this object owns
   uint64_t released_ = 0;
 };
 

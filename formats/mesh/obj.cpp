@@ -16,10 +16,10 @@ namespace {
 
 class ObjParser final : public IndexedMeshParser {
  public:
-  explicit ObjParser(const std::string& path)
+  explicit ObjParser(const MeshSource& source)
       : IndexedMeshParser(Indexing::FromOneOrBack),
-        path_(path),
-        file_(path),
+        path_(source.path),
+        file_(source),
         lines_(file_.begin(), file_.end(), /*joinContinuations=*/true) {}
 
   std::string place() const override {
@@ -32,17 +32,16 @@ class ObjParser final : public IndexedMeshParser {
     std::string_view line;
     while (lines_.next(line)) {
       const char* end = line.data() + line.size();
-      const char* p = text::skipBlanks(line.data(), end);
-      const char* keywordEnd = text::wordEnd(p, end);
-      const std::string_view keyword(p, static_cast<size_t>(keywordEnd - p));
+      const char* p = line.data();
+      const std::string_view keyword = text::nextWord(p, end);
       if (keyword == "v") {
-        readVertex(keywordEnd, end, vertex);
+        readVertex(p, end, vertex);
         ++vertexIndex_;
         lastWasFace_ = false;
         return Item::Vertex;
       }
       if (keyword == "f" || keyword == "fo") {
-        readFace(keywordEnd, end, polygon);
+        readFace(p, end, polygon);
         ++faceIndex_;
         lastWasFace_ = true;
         return Item::Polygon;
@@ -84,12 +83,12 @@ class ObjParser final : public IndexedMeshParser {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openObjStream(const std::string& path, const ReadOptions& options) {
-  return makeIndexedTriangleStream(path, std::make_unique<ObjParser>(path), options);
+std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const ReadOptions& options) {
+  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source), options);
 }
 
 TriangleMesh readObj(const std::string& path) {
-  ObjParser parser(path);
+  ObjParser parser(MeshSource{path, std::nullopt});
   return collectIndexedMesh(parser);
 }
 

@@ -24,8 +24,11 @@ bool isOffMagic(std::string_view word) {
 
 class OffParser final : public IndexedMeshParser {
  public:
-  explicit OffParser(const std::string& path)
-      : IndexedMeshParser(Indexing::FromZero), path_(path), file_(path), lines_(file_.begin(), file_.end()) {
+  explicit OffParser(const MeshSource& source)
+      : IndexedMeshParser(Indexing::FromZero),
+        path_(source.path),
+        file_(source),
+        lines_(file_.begin(), file_.end()) {
     readHeader();
   }
 
@@ -67,7 +70,11 @@ class OffParser final : public IndexedMeshParser {
       const char* p = text::skipBlanks(line.data(), line.data() + line.size());
       if (p != line.data() + line.size()) return line;
     }
-    fail(std::string("the file ends where ") + expecting + " is expected");
+    std::string fault = std::string("the file ends where ") + expecting + " is expected";
+    if (headerRead_)
+      fault += " (the header declares " + std::to_string(vertexCount_) + " vertices and " + std::to_string(faceCount_) +
+               " faces)";
+    fail(fault);
   }
 
   static bool readCount(const char*& p, const char* end, uint64_t& count) {
@@ -80,12 +87,10 @@ class OffParser final : public IndexedMeshParser {
 
   void readHeader() {
     std::string_view line = contentLine("the OFF header");
-    const char* p = text::skipBlanks(line.data(), line.data() + line.size());
+    const char* p = line.data();
     const char* end = line.data() + line.size();
-    const char* magicEnd = text::wordEnd(p, end);
-    const std::string_view magic(p, static_cast<size_t>(magicEnd - p));
-    if (!isOffMagic(magic)) fail("not an OFF file (no 'OFF' header)");
-    p = text::skipBlanks(magicEnd, end);
+    if (!isOffMagic(text::nextWord(p, end))) fail("not an OFF file (no 'OFF' header)");
+    p = text::skipBlanks(p, end);
     if (std::string_view(p, static_cast<size_t>(end - p)).starts_with("BINARY")) fail("binary OFF is not supported");
     // The counts may follow "OFF" on the same line or stand on the next one.
     if (p == end) {
@@ -94,6 +99,7 @@ class OffParser final : public IndexedMeshParser {
       end = line.data() + line.size();
     }
     if (!readCount(p, end, vertexCount_) || !readCount(p, end, faceCount_)) fail("expected the vertex and face counts");
+    headerRead_ = true;
   }
 
   void readVertex(Point3& vertex) {
@@ -127,17 +133,18 @@ class OffParser final : public IndexedMeshParser {
   MappedFile file_;
   text::LineReader lines_;
   uint64_t vertexCount_ = 0, faceCount_ = 0;
+  bool headerRead_ = false;
   uint64_t vertexIndex_ = 0, faceIndex_ = 0;  // of the next one
 };
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openOffStream(const std::string& path, const ReadOptions& options) {
-  return makeIndexedTriangleStream(path, std::make_unique<OffParser>(path), options);
+std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source, const ReadOptions& options) {
+  return makeIndexedTriangleStream(source.path, std::make_unique<OffParser>(source), options);
 }
 
 TriangleMesh readOff(const std::string& path) {
-  OffParser parser(path);
+  OffParser parser(MeshSource{path, std::nullopt});
   return collectIndexedMesh(parser);
 }
 

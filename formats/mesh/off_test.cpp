@@ -37,6 +37,14 @@ TEST(OffReader, NanNamesTheVertex) {
   EXPECT_NE(streamError(path).find("nan.off:4: vertex 1: NaN or infinite coordinate"), std::string::npos) << streamError(path);
 }
 
+TEST(OffReader, AHugeVertexCountEndsAtTheEndOfTheFile) {
+  const std::string path = writeFile("huge.off", "OFF\n1152921504606846976 1 0\n0 0 0\n1 0 0\n");
+  EXPECT_NE(streamError(path).find("huge.off:4: the file ends where a vertex is expected (the header declares "
+                                   "1152921504606846976 vertices and 1 faces)"),
+            std::string::npos)
+      << streamError(path);
+}
+
 TEST(OffReader, SkipBadDropsAndCounts) {
   const std::string path = writeFile("skip.off", "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\nnan 0 0\n3 0 1 2\n3 0 1 3\n3 0 1 8\n1 0\n");
   ReadOptions options;

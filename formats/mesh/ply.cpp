@@ -57,6 +57,7 @@ struct PlyElement {
   uint64_t count = 0;
   std::vector<PlyProperty> properties;
   uint64_t fixedBytes = 0;  // bytes per binary record; 0 when it has a list
+  uint64_t headerLine = 0;  // of its "element" line
 };
 
 enum class PlyEncoding { Ascii, BinaryLittle, BinaryBig };
@@ -115,11 +116,8 @@ std::vector<std::string_view> splitWords(std::string_view line) {
   std::vector<std::string_view> words;
   const char* p = line.data();
   const char* end = p + line.size();
-  for (p = text::skipBlanks(p, end); p < end; p = text::skipBlanks(p, end)) {
-    const char* stop = text::wordEnd(p, end);
-    words.emplace_back(p, static_cast<size_t>(stop - p));
-    p = stop;
-  }
+  for (std::string_view word = text::nextWord(p, end); !word.empty(); word = text::nextWord(p, end))
+    words.push_back(word);
   return words;
 }
 
@@ -130,7 +128,8 @@ bool parseCount(std::string_view word, uint64_t& count) {
 
 class PlyParser final : public IndexedMeshParser {
  public:
-  explicit PlyParser(const std::string& path) : IndexedMeshParser(Indexing::FromZero), path_(path), file_(path) {
+  explicit PlyParser(const MeshSource& source)
+      : IndexedMeshParser(Indexing::FromZero), path_(source.path), file_(source) {
     readHeader();
     findVerticesAndFaces();
     p_ = body_;
@@ -205,6 +204,7 @@ class PlyParser final : public IndexedMeshParser {
         PlyElement e;
         if (words.size() != 3 || !parseCount(words[2], e.count)) headerError(at, "expected 'element NAME COUNT'");
         e.name = words[1];
+        e.headerLine = at;
         elements_.push_back(std::move(e));
       } else if (keyword == "property") {
         if (elements_.empty()) headerError(at, "property before any element");
@@ -230,6 +230,11 @@ class PlyParser final : public IndexedMeshParser {
     swap_ = encoding_ != PlyEncoding::Ascii &&
             (encoding_ == PlyEncoding::BinaryLittle) != (std::endian::native == std::endian::little);
     for (PlyElement& e : elements_) {
+      // Its records would take no bytes: nothing bounds the count by the file
+      // size, and reading (or skipping) them one by one would never end.
+      if (e.count > 0 && e.properties.empty())
+        headerError(e.headerLine, "element '" + e.name + "' has " + std::to_string(e.count) +
+                                      " records but no properties to read them by");
       e.fixedBytes = 0;
       for (const PlyProperty& p : e.properties) {
         if (p.isList) {
@@ -276,9 +281,14 @@ class PlyParser final : public IndexedMeshParser {
 
   // --- binary ----------------------------------------------------------------
 
+  // For a message about a file that ends early: how much the header promised.
+  static std::string declared(const PlyElement& e) {
+    return " (the header declares " + std::to_string(e.count) + " " + e.name + " records)";
+  }
+
   [[noreturn]] void truncated(const PlyElement& e, const char* recordStart, uint64_t needs) const {
     throwInputError(path_ + ": truncated at byte " + std::to_string(file_.offsetOf(recordStart)) + ": " + e.name + " " +
-                    std::to_string(record_) + " needs " + std::to_string(needs) + " bytes");
+                    std::to_string(record_) + " needs " + std::to_string(needs) + " bytes" + declared(e));
   }
 
   // Makes sure `bytes` more of the record that began at `recordStart` are there.
@@ -397,7 +407,7 @@ class PlyParser final : public IndexedMeshParser {
 
   const char* asciiWord(const PlyElement& e) {
     p_ = text::skipSpace(p_, file_.end());
-    if (p_ == file_.end()) asciiError(e, "the file ends early");
+    if (p_ == file_.end()) asciiError(e, "the file ends early" + declared(e));
     return p_;
   }
 
@@ -477,12 +487,12 @@ class PlyParser final : public IndexedMeshParser {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openPlyStream(const std::string& path, const ReadOptions& options) {
-  return makeIndexedTriangleStream(path, std::make_unique<PlyParser>(path), options);
+std::unique_ptr<TriangleStream> openPlyStream(const MeshSource& source, const ReadOptions& options) {
+  return makeIndexedTriangleStream(source.path, std::make_unique<PlyParser>(source), options);
 }
 
 TriangleMesh readPly(const std::string& path) {
-  PlyParser parser(path);
+  PlyParser parser(MeshSource{path, std::nullopt});
   return collectIndexedMesh(parser);
 }
 

@@ -144,6 +144,34 @@ TEST(PlyReader, HeaderErrorsNameTheLine) {
   EXPECT_NE(streamError(notPly).find("notply.ply:1: not a PLY file"), std::string::npos) << streamError(notPly);
 }
 
+TEST(PlyReader, AnElementWithoutPropertiesIsAHeaderError) {
+  // Its records take no bytes, so nothing but the count would end a loop over them.
+  const std::string rest = "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+  for (const std::string format : {"ascii", "binary_little_endian"}) {
+    const std::string name = "junk-" + format + ".ply";
+    const std::string path =
+        writeFile(name, "ply\nformat " + format + " 1.0\nelement junk 18446744073709551615\n" + rest);
+    const std::string expected = name + ":3: element 'junk' has 18446744073709551615 records but no properties";
+    EXPECT_NE(streamError(path).find(expected), std::string::npos) << streamError(path);
+  }
+  // With no records it is harmless.
+  const std::string empty = writeFile("empty-element.ply", "ply\nformat ascii 1.0\nelement nothing 0\n" + rest +
+                                                              "0 0 0\n1 0 0\n0 1 0\n");
+  EXPECT_EQ(streamError(empty), "");
+}
+
+TEST(PlyReader, AHugeVertexCountIsATruncationNotAnAllocation) {
+  const uint64_t huge = uint64_t{1} << 60;
+  Bytes b;
+  b.text("ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(huge) +
+         "\nproperty float x\nproperty float y\nproperty float z\nend_header\n");
+  for (int i = 0; i < 9; ++i) b.put<float>(1);
+  const std::string path = writeFile("huge-count.ply", b.str());
+  const std::string expected = "vertex 3 needs 12 bytes (the header declares " + std::to_string(huge) + " vertex records)";
+  EXPECT_NE(streamError(path).find(expected), std::string::npos) << streamError(path);
+  EXPECT_NE(readMeshError(path).find("vertex 3 needs 12 bytes"), std::string::npos) << readMeshError(path);
+}
+
 TEST(PlyReader, SkipBadDropsAndCounts) {
   // Vertex 4 is NaN; faces: a good quad (2 triangles), one using vertex 4,
   // one with index 9, one with 2 vertices, a good triangle.

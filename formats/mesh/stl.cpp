@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <bit>
 #include <cctype>
-#include <cmath>
 #include <cstring>
 #include <limits>
 #include <string_view>
@@ -19,13 +18,6 @@ namespace {
 
 constexpr uint64_t kHeaderBytes = 84;  // 80 free bytes and the triangle count
 constexpr uint64_t kRecordBytes = 50;  // normal, three corners, attribute word
-
-bool isFinite(const Triangle& t) {
-  for (const Point3& p : t.v)
-    for (double c : p)
-      if (!std::isfinite(c)) return false;
-  return true;
-}
 
 uint32_t loadLittleUint32(const char* p) {
   unsigned char b[4];
@@ -60,8 +52,8 @@ bool isBinaryStl(const MappedFile& file) {
 
 class StlReader {
  public:
-  StlReader(const std::string& path, bool skipBad)
-      : path_(path), file_(path), skipBad_(skipBad), lines_(file_.begin(), file_.end()) {
+  StlReader(const MeshSource& source, bool skipBad)
+      : path_(source.path), file_(source), skipBad_(skipBad), lines_(file_.begin(), file_.end()) {
     binary_ = isBinaryStl(file_);
     if (!binary_) return;
     if (file_.size() < kHeaderBytes)
@@ -82,7 +74,8 @@ class StlReader {
       const uint64_t offset = kHeaderBytes + kRecordBytes * triangle_++;
       if (file_.size() - offset < kRecordBytes)
         throwInputError(path_ + ": truncated at byte " + std::to_string(offset) + ": triangle " +
-                        std::to_string(triangle_) + " needs " + std::to_string(kRecordBytes) + " bytes");
+                        std::to_string(triangle_) + " needs " + std::to_string(kRecordBytes) +
+                        " bytes (the header declares " + std::to_string(triangleCount_) + " triangles)");
       const char* corner = file_.begin() + offset + 12;  // past the normal, which the corners determine
       for (Point3& p : t.v)
         for (double& c : p) {
@@ -105,9 +98,8 @@ class StlReader {
     std::string_view line;
     while (lines_.next(line)) {
       const char* end = line.data() + line.size();
-      const char* p = text::skipBlanks(line.data(), end);
-      const char* keywordEnd = text::wordEnd(p, end);
-      const std::string_view keyword(p, static_cast<size_t>(keywordEnd - p));
+      const char* p = line.data();
+      const std::string_view keyword = text::nextWord(p, end);
       if (keyword.empty() || equalsIgnoringCase(keyword, "solid") || equalsIgnoringCase(keyword, "endsolid") ||
           equalsIgnoringCase(keyword, "outer") || equalsIgnoringCase(keyword, "endloop"))
         continue;
@@ -120,14 +112,12 @@ class StlReader {
       } else if (equalsIgnoringCase(keyword, "vertex")) {
         if (!inFacet_) fail(lines_.lineNumber(), "a vertex outside a facet");
         Point3 corner;
-        p = keywordEnd;
         for (double& c : corner) {
           p = text::skipBlanks(p, end);
           if (!text::parseDouble(p, end, c)) fail(lines_.lineNumber(), "expected 3 numbers");
         }
         if (corners_ < 3) t.v[corners_] = corner;
-        if (badLine_ == 0 && !(std::isfinite(corner[0]) && std::isfinite(corner[1]) && std::isfinite(corner[2])))
-          badLine_ = lines_.lineNumber();
+        if (badLine_ == 0 && !isFinite(corner)) badLine_ = lines_.lineNumber();
         ++corners_;
       } else if (equalsIgnoringCase(keyword, "endfacet")) {
         if (!inFacet_) fail(lines_.lineNumber(), "endfacet without a facet");
@@ -145,7 +135,7 @@ class StlReader {
         }
         ++skipped_;
       } else {
-        fail(lines_.lineNumber(), "unexpected " + text::quoteWord(p, end) + " (not an ASCII STL keyword)");
+        fail(lines_.lineNumber(), "unexpected " + text::quoteWord(keyword.data(), end) + " (not an ASCII STL keyword)");
       }
     }
     if (inFacet_) fail(lines_.lineNumber(), "the file ends inside a facet");
@@ -162,15 +152,15 @@ class StlReader {
   // ASCII: the facet being read.
   text::LineReader lines_;
   bool inFacet_ = false;
-  int corners_ = 0;
+  uint64_t corners_ = 0;  // vertex lines in it; more than 3 is an error
   uint64_t facetLine_ = 0;
   uint64_t badLine_ = 0;  // of its first NaN or infinite corner
 };
 
 class StlTriangleStream final : public TriangleStream {
  public:
-  StlTriangleStream(const std::string& path, const ReadOptions& options)
-      : TriangleStream(path), reader_(path, options.skipBad) {}
+  StlTriangleStream(const MeshSource& source, const ReadOptions& options)
+      : TriangleStream(source.path), reader_(source, options.skipBad) {}
 
   size_t next(std::vector<Triangle>& out, size_t max) override {
     out.clear();
@@ -187,12 +177,12 @@ class StlTriangleStream final : public TriangleStream {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openStlStream(const std::string& path, const ReadOptions& options) {
-  return std::make_unique<StlTriangleStream>(path, options);
+std::unique_ptr<TriangleStream> openStlStream(const MeshSource& source, const ReadOptions& options) {
+  return std::make_unique<StlTriangleStream>(source, options);
 }
 
 TriangleMesh readStl(const std::string& path) {
-  StlReader reader(path, /*skipBad=*/false);
+  StlReader reader(MeshSource{path, std::nullopt}, /*skipBad=*/false);
   TriangleMesh mesh;
   mesh.vertices.reserve(3 * reader.triangleCountHint());
   mesh.triangles.reserve(reader.triangleCountHint());

@@ -23,6 +23,13 @@ inline const char* wordEnd(const char* p, const char* end) {
   while (p < end && !isSpace(*p)) ++p;
   return p;
 }
+// The word at `p` after any blanks (a line's keyword, say), advancing `p`
+// past it; empty, with `p` at the end, when only blanks are left.
+inline std::string_view nextWord(const char*& p, const char* end) {
+  const char* start = skipBlanks(p, end);
+  p = wordEnd(start, end);
+  return std::string_view(start, static_cast<size_t>(p - start));
+}
 
 // A number at `p` that runs up to a space or `end`; a leading '+' is accepted
 // and "nan"/"inf" are read as such, so that callers report them as NaN rather

@@ -25,14 +25,24 @@ MeshFormat meshFormatOf(const std::string& path) {
 }
 
 std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options) {
-  switch (meshFormatOf(path)) {
-    case MeshFormat::Ply: return openPlyStream(path, options);
-    case MeshFormat::Obj: return openObjStream(path, options);
-    case MeshFormat::Stl: return openStlStream(path, options);
-    case MeshFormat::Off: return openOffStream(path, options);
-    case MeshFormat::Draco: return openDracoStream(path, options);
+  return openMeshStream(MeshSource{path, std::nullopt}, options);
+}
+
+std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source, const ReadOptions& options) {
+  switch (meshFormatOf(source.path)) {
+    case MeshFormat::Ply: return openPlyStream(source, options);
+    case MeshFormat::Obj: return openObjStream(source, options);
+    case MeshFormat::Stl: return openStlStream(source, options);
+    case MeshFormat::Off: return openOffStream(source, options);
+    case MeshFormat::Draco:
+#ifdef SVODAG_NO_DRACO
+      // Only the fuzz build (tests/fuzz/CMakeLists.txt), which leaves libdraco out.
+      throw Error(ErrorKind::Usage, source.path + ": this build reads no Draco files");
+#else
+      return openDracoStream(source, options);
+#endif
   }
-  throw Error(ErrorKind::Internal, path + ": no reader for this mesh format");
+  throw Error(ErrorKind::Internal, source.path + ": no reader for this mesh format");
 }
 
 }  // namespace svodag

@@ -1,6 +1,7 @@
 #include "formats/mesh/triangle_stream.h"
 
 #include "formats/mesh/mesh_test_support.h"
+#include "formats/mesh/readers.h"
 
 namespace svodag {
 
@@ -79,6 +80,28 @@ TEST(TriangleStream, ATinyVertexBudgetSpillsAndGivesTheSameTriangles) {
     EXPECT_EQ(flat(streamAll(path, tiny)), flat(referenceTriangles())) << name;
     // Proof that the vertices did go to a file: with nowhere to put it, it fails.
     EXPECT_NE(streamError(path, nowhere).find("cannot create a temporary vertex file"), std::string::npos) << name;
+  }
+}
+
+TEST(TriangleStream, BytesInMemoryReadAsTheFileWould) {
+  // openMeshStream with the bytes (the fuzzer's way in) against the file on disk.
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"memory.ply", referencePly()}, {"memory.obj", referenceObj()}, {"memory.off", referenceOff()}};
+  for (const auto& [name, text] : files) {
+    auto stream = openMeshStream(MeshSource{"in-memory-" + name, text}, ReadOptions{});
+    std::vector<Triangle> batch, all;
+    while (stream->next(batch, 3) > 0) all.insert(all.end(), batch.begin(), batch.end());
+    EXPECT_EQ(flat(all), flat(streamAll(writeFile(name, text)))) << name;
+    EXPECT_EQ(stream->path(), "in-memory-" + name);
+  }
+  try {
+    const std::string text = "v 0 0 0\nf 1 2 3\n";
+    std::vector<Triangle> batch;
+    openMeshStream(MeshSource{"bad.obj", text}, ReadOptions{})->next(batch, 8);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.obj:2: face 0: vertex index 2 out of range (1 vertices)"), std::string::npos)
+        << e.what();
   }
 }
 

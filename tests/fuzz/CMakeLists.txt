@@ -1,9 +1,13 @@
-# The .svdag reader under hostile input:
+# The readers under hostile input:
 #   svdag_corpus_rejected  every tests/corpus/svdag/bad-* file is rejected with a
-#                          svodag::Error naming the file, every valid-* accepted
+#                          svodag::Error naming the file and carrying the message
+#                          fragment EXPECTED.tsv gives for it, every valid-* accepted
 #   fuzz_svdag_reader      libFuzzer + ASan + UBSan on parseSvdag for
 #                          $SVODAG_FUZZ_SECONDS (default 60) from that corpus
-# Remake the corpus with: ninja -C build remake_svdag_corpus
+#   fuzz_mesh_readers      the same on the PLY, OBJ, STL and OFF readers, from
+#                          tests/corpus/mesh (Draco is left out of this build)
+# Remake the .svdag corpus with: ninja -C build remake_svdag_corpus
+# Remake the mesh corpus with:   tests/fuzz/make_mesh_corpus.py tests/corpus/mesh
 
 set(SVODAG_SVDAG_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
 
@@ -23,7 +27,7 @@ add_custom_target(remake_svdag_corpus
 # compiled here from the reader's own sources, outside the GCC targets.
 find_program(SVODAG_CLANGXX NAMES clang++ clang++-14 clang++-15 clang++-16 clang++-17 clang++-18)
 if(NOT SVODAG_CLANGXX)
-  message(STATUS "svodag: clang++ not found, skipping the fuzz_svdag_reader target and test "
+  message(STATUS "svodag: clang++ not found, skipping the fuzzer targets and tests "
                  "(deploy/install-deps.sh installs clang and libclang-rt-14-dev)")
   return()
 endif()
@@ -62,3 +66,49 @@ add_test(NAME fuzz_svdag_reader
 # The run lasts $SVODAG_FUZZ_SECONDS (read when the test runs); this bound only
 # catches a fuzzer that does not stop.
 set_tests_properties(fuzz_svdag_reader PROPERTIES TIMEOUT 3600 LABELS fuzz)
+
+# The mesh readers, read from memory (openMeshStream) as each of the four
+# formats. Their sources are compiled without libdraco: -DSVODAG_NO_DRACO
+# drops .drc from triangle_stream.cpp, and draco.cpp and mesh.cpp (readMesh)
+# are not part of it.
+set(SVODAG_MESH_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/mesh)
+set(mesh_fuzz_sources
+  ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mesh_readers.cpp
+  ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/obj.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/off.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/ply.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/stl.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.cpp
+)
+set(mesh_fuzz_headers
+  ${PROJECT_SOURCE_DIR}/core/error.h
+  ${PROJECT_SOURCE_DIR}/formats/file_io.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/readers.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.h
+)
+set(mesh_fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_mesh_readers)
+add_custom_command(
+  OUTPUT ${mesh_fuzz_binary}
+  COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
+          -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+          -I${PROJECT_SOURCE_DIR} -DSVODAG_NO_DRACO
+          ${mesh_fuzz_sources} -o ${mesh_fuzz_binary}
+  DEPENDS ${mesh_fuzz_sources} ${mesh_fuzz_headers}
+  COMMENT "Building the mesh reader fuzzer with ${SVODAG_CLANGXX}"
+  VERBATIM)
+add_custom_target(mesh_fuzzer ALL DEPENDS ${mesh_fuzz_binary})
+
+add_test(NAME fuzz_mesh_readers
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh ${mesh_fuzz_binary} ${SVODAG_MESH_CORPUS}
+          ${CMAKE_CURRENT_BINARY_DIR}/fuzz-artifacts-mesh -dict=${CMAKE_CURRENT_SOURCE_DIR}/mesh.dict)
+set_tests_properties(fuzz_mesh_readers PROPERTIES TIMEOUT 3600 LABELS fuzz)

@@ -7,11 +7,14 @@
 // bytes is recomputed, unless the fault is the checksum itself. Before a file
 // is written it is parsed and the reader's message must contain the expected
 // fragment, so a change to the reader that moves a check shows up here.
+// The fragments go to EXPECTED.tsv beside the files, where check_corpus
+// holds the committed reader to them.
 //
 // The output is deterministic; the test suite uses the committed files, not
 // this program.
 #include <xxhash.h>
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstddef>
@@ -39,6 +42,8 @@ namespace {
 using namespace svodag;
 using namespace svodag::svdag;
 using Bytes = std::vector<uint8_t>;
+
+constexpr const char* kExpectedFile = "EXPECTED.tsv";
 
 Bytes readFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -419,7 +424,12 @@ int main(int argc, char** argv) {
   }
 
   int failures = 0;
+  std::vector<std::string> lines;  // of EXPECTED.tsv, for the files written
   for (const Variant& v : variants) {
+    if (v.name.find_first_of("\t\n") != std::string::npos || v.expect.find_first_of("\t\n") != std::string::npos) {
+      std::cerr << "make_corpus: " << v.name << ": a tab or newline in the name or the expected fragment\n";
+      return 1;
+    }
     const std::string message = parseMessage(v.bytes, v.name);
     const bool ok = v.expect.empty() ? message.empty()
                                      : !message.empty() && message.find(v.expect) != std::string::npos &&
@@ -432,12 +442,23 @@ int main(int argc, char** argv) {
       continue;
     }
     writeFile((dir / v.name).string(), v.bytes);
+    lines.push_back(v.name + "\t" + v.expect);
     std::cout << v.name << " (" << v.bytes.size() << " bytes): " << (message.empty() ? "accepted" : message) << "\n";
   }
+  // What each file must be rejected with, for check_corpus: one line per file
+  // written, "NAME<TAB>FRAGMENT", the fragment empty for a valid file.
+  std::sort(lines.begin(), lines.end());
+  std::string manifest =
+      "# The message fragment the reader must report for each file (empty: the file must be accepted).\n"
+      "# Written by tests/fuzz/make_corpus.cpp, read by tests/fuzz/check_corpus.cpp.\n";
+  for (const std::string& line : lines) manifest += line + "\n";
+  writeFile((dir / kExpectedFile).string(), Bytes(manifest.begin(), manifest.end()));
+
   if (failures) {
     std::cerr << "make_corpus: " << failures << " variant(s) did not fail the intended check\n";
     return 1;
   }
-  std::cout << "make_corpus: wrote " << variants.size() << " files to " << dir.string() << "\n";
+  std::cout << "make_corpus: wrote " << variants.size() << " files and " << kExpectedFile << " to " << dir.string()
+            << "\n";
   return 0;
 }

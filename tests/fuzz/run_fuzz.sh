@@ -1,24 +1,31 @@
 #!/usr/bin/env bash
-# Runs the .svdag reader fuzzer for a bounded time from the seed corpus:
-#   run_fuzz.sh <fuzzer binary> <seed corpus dir> [artifact dir]
-# The seeds are copied to a fresh temporary directory first, so the run never
-# adds files to tests/. SVODAG_FUZZ_SECONDS sets the time (default 60).
+# Runs a libFuzzer target (fuzz_svdag_reader, fuzz_mesh_readers) for a
+# bounded time from its seed corpus:
+#   run_fuzz.sh <fuzzer binary> <seed corpus dir> [artifact dir [libFuzzer option...]]
+# e.g. run_fuzz.sh build/tests/fuzz/fuzz_mesh_readers tests/corpus/mesh /tmp/art -dict=tests/fuzz/mesh.dict
+# The seeds (every file in the directory but EXPECTED.tsv) are copied to a
+# fresh temporary directory first, so the run never adds files to tests/.
+# SVODAG_FUZZ_SECONDS sets the time (default 60). Options after the artifact
+# dir go to the fuzzer after the defaults below, so they may override them.
 # Exits non-zero when the fuzzer finds a crash, a sanitizer report, a leak, a
 # timeout or an out-of-memory input; the input is kept in the artifact dir
 # (default ./fuzz-artifacts) and the command to reproduce it is printed.
 set -euo pipefail
 
-if [ $# -lt 2 ] || [ $# -gt 3 ]; then
-  echo "usage: run_fuzz.sh <fuzzer binary> <seed corpus dir> [artifact dir]" >&2
+if [ $# -lt 2 ]; then
+  echo "usage: run_fuzz.sh <fuzzer binary> <seed corpus dir> [artifact dir [libFuzzer option...]]" >&2
   exit 2
 fi
 fuzzer=$1
 seeds=$2
 artifacts=${3:-$PWD/fuzz-artifacts}
+shift $(($# < 3 ? $# : 3))
+extra_options=("$@")
 seconds=${SVODAG_FUZZ_SECONDS:-60}
+name=$(basename -- "$fuzzer")
 
 if [ ! -x "$fuzzer" ]; then
-  echo "run_fuzz: the fuzzer $fuzzer is missing or not executable (build it: ninja svdag_fuzzer)" >&2
+  echo "run_fuzz: the fuzzer $fuzzer is missing or not executable (build it with ninja; it needs clang++)" >&2
   exit 1
 fi
 if ! [[ $seconds =~ ^[0-9]+$ ]] || [ "$seconds" -eq 0 ]; then
@@ -26,13 +33,16 @@ if ! [[ $seconds =~ ^[0-9]+$ ]] || [ "$seconds" -eq 0 ]; then
   exit 2
 fi
 shopt -s nullglob
-seed_files=("$seeds"/*)
+seed_files=()
+for f in "$seeds"/*; do
+  if [ -f "$f" ] && [ "$(basename -- "$f")" != EXPECTED.tsv ]; then seed_files+=("$f"); fi
+done
 if [ ${#seed_files[@]} -eq 0 ]; then
   echo "run_fuzz: no seed files in $seeds" >&2
   exit 1
 fi
 
-work=$(mktemp -d "${TMPDIR:-/tmp}/svdag-fuzz.XXXXXX")
+work=$(mktemp -d "${TMPDIR:-/tmp}/$name.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/corpus" "$artifacts"
 cp -- "${seed_files[@]}" "$work/corpus/"
@@ -52,6 +62,7 @@ set +e
   -max_len=65536 \
   -print_final_stats=1 \
   -artifact_prefix="$artifacts/" \
+  ${extra_options[@]+"${extra_options[@]}"} \
   "$work/corpus"
 rc=$?
 set -e
