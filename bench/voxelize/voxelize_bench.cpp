@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
       const double two = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 2).voxelCount(); });
       uint64_t active = 0;
       const auto identity = openvdb::math::Transform::createLinearTransform(1.0);
-      const double vdb = bestOf(std::min(repeat, 2), [&] {
+      const double vdb = bestOf(1, [&] {  // 20x slower than svodag: one run is enough
         auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*identity, points, triangles, {}, 1.0f);
         active = grid->activeVoxelCount();
       });
