@@ -21,7 +21,8 @@ print(f"Made by `bench/accuracy/run.sh build {depths}` (commit {commit}, 2 threa
       "of the surface lies in a set voxel). Exact fallbacks: triangle/voxel pairs that `conservative` sent to the "
       "exact test out of all it decided.\n")
 print("How to choose: `conservative` is the exact answer at a fraction of `exact`'s time; `thin` keeps about "
-      "60 % of the voxels and still no 6-connected gap; `sample` is fastest but misses voxels the surface "
+      "60 % of the voxels and still no 6-connected gap (its few extra voxels are cells the plane crosses at a column centre "
+      "just outside the triangle); `sample` is fastest but misses voxels the surface "
       "touches and leaves points of the surface up to the distance shown away from any voxel.\n")
 print("![time and missed voxels per mode](accuracy.png)\n")
 for scan in dict.fromkeys(r["scan"] for r in rows):
