@@ -12,7 +12,10 @@ scans=("$top/data/bunny.ply")
   echo "Made by \`bench/voxelize/run.sh\` (commit $(git -C "$top" rev-parse --short HEAD), $(nproc) cores): conservative"
   echo "(26-separating) surface voxelization, best of 3 runs, against OpenVDB's \`tools::meshToUnsignedDistanceField\`"
   echo "with a narrow band of one voxel on the same mesh and grid, in the same run. Voxelization only: no file"
-  echo "reading, octree or writing. OpenVDB runs on TBB with every core."
+  echo "reading, octree or writing. OpenVDB runs on TBB with every core, in a child process capped at 16 GiB of"
+  echo "address space (at 8192³ it needs more than the machine's 24 GiB and was killed by the kernel without the cap)."
+  echo
+  echo "Goal (issue 3): at least 100 M voxels/s on 2 threads and at least 20× OpenVDB's time."
   echo
   "$build/bench/voxelize_bench" "${scans[@]}" --depths 12,13 --repeat 3
 } >"$top/docs/voxelize.md"

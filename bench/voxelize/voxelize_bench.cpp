@@ -5,6 +5,10 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/MeshToVolume.h>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -17,6 +21,8 @@
 using namespace svodag;
 
 namespace {
+
+constexpr rlim_t kOpenVdbMemoryCap = rlim_t{16} << 30;
 
 double seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -79,16 +85,46 @@ int main(int argc, char** argv) {
       uint64_t voxels = 0;
       const double one = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 1).voxelCount(); });
       const double two = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 2).voxelCount(); });
-      uint64_t active = 0;
+      // OpenVDB runs in a child process with a memory cap: at 8192^3 its
+      // narrow band needs more than this machine has, and the table says so.
       const auto identity = openvdb::math::Transform::createLinearTransform(1.0);
-      const double vdb = bestOf(1, [&] {  // 20x slower than svodag: one run is enough
-        auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*identity, points, triangles, {}, 1.0f);
-        active = grid->activeVoxelCount();
-      });
-      std::printf("| %s | %d | %zu | %llu | %.3f | %.3f | %.1f M | %llu of %llu | %.3f | %llu | %.1f× |\n",
+      struct { double seconds; uint64_t active; } vdb{-1, 0};
+      int channel[2];
+      if (pipe(channel) != 0) return 1;
+      const pid_t child = fork();
+      if (child == 0) {
+        close(channel[0]);
+        const rlimit cap{kOpenVdbMemoryCap, kOpenVdbMemoryCap};
+        setrlimit(RLIMIT_AS, &cap);
+        try {
+          vdb.seconds = bestOf(1, [&] {  // 20x slower than svodag: one run is enough
+            auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*identity, points, triangles, {}, 1.0f);
+            vdb.active = grid->activeVoxelCount();
+          });
+        } catch (...) {
+          vdb.seconds = -1;
+        }
+        if (write(channel[1], &vdb, sizeof vdb) != sizeof vdb) _exit(1);
+        _exit(0);
+      }
+      close(channel[1]);
+      if (read(channel[0], &vdb, sizeof vdb) != sizeof vdb) vdb.seconds = -1;  // killed: out of memory
+      close(channel[0]);
+      waitpid(child, nullptr, 0);
+      char vdbTime[64], vdbActive[64], ratio[64];
+      if (vdb.seconds >= 0) {
+        std::snprintf(vdbTime, sizeof vdbTime, "%.3f", vdb.seconds);
+        std::snprintf(vdbActive, sizeof vdbActive, "%llu", (unsigned long long)vdb.active);
+        std::snprintf(ratio, sizeof ratio, "%.1f×", vdb.seconds / two);
+      } else {
+        std::snprintf(vdbTime, sizeof vdbTime, "out of memory (> %llu GiB)", (unsigned long long)(kOpenVdbMemoryCap >> 30));
+        std::snprintf(vdbActive, sizeof vdbActive, "—");
+        std::snprintf(ratio, sizeof ratio, "—");
+      }
+      std::printf("| %s | %d | %zu | %llu | %.3f | %.3f | %.1f M | %llu of %llu | %s | %s | %s |\n",
                   std::filesystem::path(path).stem().c_str(), depth, mesh.triangles.size(), (unsigned long long)voxels, one, two,
-                  double(voxels) / two / 1e6, (unsigned long long)stats.exactTests, (unsigned long long)stats.candidatePairs, vdb,
-                  (unsigned long long)active, vdb / two);
+                  double(voxels) / two / 1e6, (unsigned long long)stats.exactTests, (unsigned long long)stats.candidatePairs, vdbTime,
+                  vdbActive, ratio);
       std::fflush(stdout);
     }
   }
