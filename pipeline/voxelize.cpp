@@ -595,16 +595,20 @@ VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform,
   threads = std::max(1, threads);
   std::vector<Voxelizer> shares;
   for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
-  // Contiguous shares keep each thread's triangles (and so its bricks) local.
+  // Chunks of consecutive triangles, dealt round robin: each thread's writes
+  // stay local within a chunk, and the threads get even work even where the
+  // mesh is denser in one half than in the other.
+  constexpr size_t kChunk = 4096;
   auto work = [&](int share) {
-    const size_t begin = mesh.triangles.size() * share / threads, end = mesh.triangles.size() * (share + 1) / threads;
     std::vector<Triangle> batch;
-    for (size_t i = begin; i < end; ++i) {
-      const auto& t = mesh.triangles[i];
-      batch.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
-      if (batch.size() == 4096) shares[share].add(batch), batch.clear();
+    for (size_t begin = size_t(share) * kChunk; begin < mesh.triangles.size(); begin += size_t(threads) * kChunk) {
+      batch.clear();
+      for (size_t i = begin; i < std::min(begin + kChunk, mesh.triangles.size()); ++i) {
+        const auto& t = mesh.triangles[i];
+        batch.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
+      }
+      shares[share].add(batch);
     }
-    shares[share].add(batch);
   };
   onThreads(threads, work);
   return Voxelizer::finishTogether(shares, stats);
