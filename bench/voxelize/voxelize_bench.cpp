@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/common/depth_list.h"
 #include "formats/mesh/mesh.h"
 #include "pipeline/voxelize.h"
 
@@ -48,12 +49,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--depths" && i + 1 < argc) {
-      depths.clear();
-      for (std::string list = argv[++i]; !list.empty();) {
-        const auto comma = list.find(',');
-        depths.push_back(std::stoi(list.substr(0, comma)));
-        list = comma == std::string::npos ? "" : list.substr(comma + 1);
-      }
+      depths = bench::parseDepthList(argv[++i]);
     } else if (arg == "--repeat" && i + 1 < argc) {
       repeat = std::stoi(argv[++i]);
     } else {
