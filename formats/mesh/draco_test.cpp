@@ -10,18 +10,6 @@ namespace {
 
 bool haveDracoEncoder() { return std::system("command -v draco_encoder >/dev/null 2>&1") == 0; }
 
-std::string referencePly() {
-  std::string s = "ply\nformat ascii 1.0\nelement vertex " + std::to_string(kVertices.size()) +
-                  "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(kPolygons.size()) +
-                  "\nproperty list uchar int vertex_indices\nend_header\n";
-  for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
-  for (const auto& p : kPolygons) {
-    s += std::to_string(p.size());
-    for (uint32_t i : p) s += " " + std::to_string(i);
-    s += "\n";
-  }
-  return s;
-}
 
 // Encodes the reference mesh with the Draco CLI; positions unquantized, so exact.
 std::string encode(const std::string& name, const std::string& extraFlags) {
