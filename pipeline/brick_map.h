@@ -5,6 +5,7 @@
 // a log. Appends are sequential, so no write ever waits on a random memory
 // access. The log is sorted by key (radix sort) and its duplicates merged
 // when it has doubled since the last time, and at the end.
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -58,15 +59,23 @@ class BrickMap {
     }
   }
 
+  // Sorts only what was appended since the last compaction, then merges it
+  // with the sorted part: the log is never sorted twice.
   void compact() {
-    radixSortBricks(log_, scratch_);
+    std::vector<Brick> tail(log_.begin() + std::ptrdiff_t(sorted_), log_.end());
+    radixSortBricks(tail, scratch_);
+    std::copy(tail.begin(), tail.end(), log_.begin() + std::ptrdiff_t(sorted_));
+    std::inplace_merge(log_.begin(), log_.begin() + std::ptrdiff_t(sorted_), log_.end(),
+                       [](const Brick& a, const Brick& b) { return a.key < b.key; });
     mergeEqualNeighbours(log_);
+    sorted_ = log_.size();
     scratch_.clear();
     scratch_.shrink_to_fit();
   }
 
   std::array<Brick, kCacheLines> cache_;
   std::vector<Brick> log_, scratch_;
+  size_t sorted_ = 0;  // log_[0, sorted_) is sorted and unique
   size_t nextCompaction_ = size_t{1} << 20;
 };
 

@@ -26,11 +26,10 @@ inline const std::vector<std::vector<uint32_t>> kPolygons = {{0, 1, 2, 3}, {0, 1
 
 using FlatTriangle = std::array<double, 9>;
 
-// The reference mesh as ASCII PLY.
-inline std::string referencePly() {
-  std::string s = "ply\nformat ascii 1.0\nelement vertex " + std::to_string(kVertices.size()) +
-                  "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(kPolygons.size()) +
-                  "\nproperty list uchar int vertex_indices\nend_header\n";
+// The reference mesh's vertex lines, then its face lines ("count i j k..."):
+// the body that ASCII PLY and OFF share.
+inline std::string referenceBody() {
+  std::string s;
   for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
   for (const auto& p : kPolygons) {
     s += std::to_string(p.size());
@@ -38,6 +37,13 @@ inline std::string referencePly() {
     s += "\n";
   }
   return s;
+}
+
+// The reference mesh as ASCII PLY.
+inline std::string referencePly() {
+  return "ply\nformat ascii 1.0\nelement vertex " + std::to_string(kVertices.size()) +
+         "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(kPolygons.size()) +
+         "\nproperty list uchar int vertex_indices\nend_header\n" + referenceBody();
 }
 
 inline FlatTriangle flat(const Triangle& t) {

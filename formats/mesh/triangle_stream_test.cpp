@@ -22,14 +22,7 @@ std::string referenceObj() {
 }
 
 std::string referenceOff() {
-  std::string s = "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n";
-  for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
-  for (const auto& p : kPolygons) {
-    s += std::to_string(p.size());
-    for (uint32_t i : p) s += " " + std::to_string(i);
-    s += "\n";
-  }
-  return s;
+  return "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n" + referenceBody();
 }
 
 }  // namespace
