@@ -1,6 +1,8 @@
 // The svodag command line: parses, calls the library, maps errors to exit
 // codes (docs/cli.md). Nothing here knows how a stage works.
 #include <CLI/CLI.hpp>
+#include <unistd.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -75,6 +77,58 @@ int runImportVdb(const std::string& in, const std::string& out, const std::strin
   return 0;
 }
 
+void printReport(const BuildOptions& build, const BuildReport& r) {
+  for (const std::string& skipped : r.skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
+  if (r.skippedTriangles > 0)
+    std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
+  std::fprintf(stderr,
+               "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided exactly), "
+               "%llu tiles of depth %d (%llu reused), %llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s, peak RSS %llu MB of %llu MB budget\n",
+               build.output.c_str(), static_cast<unsigned long long>(r.triangles), static_cast<unsigned long long>(r.voxels), r.depth,
+               build.mode.c_str(), build.fill.c_str(), static_cast<unsigned long long>(r.exactTests),
+               static_cast<unsigned long long>(r.candidatePairs), static_cast<unsigned long long>(r.tiles), r.tileDepth,
+               static_cast<unsigned long long>(r.tilesReused), static_cast<unsigned long long>(r.svoNodes),
+               static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds,
+               static_cast<unsigned long long>(r.peakResidentBytes >> 20), static_cast<unsigned long long>(r.memoryBudget >> 20));
+}
+
+// Exit codes (docs/cli.md): 0 done; 6 done, but some inputs were left out.
+constexpr int kSomeInputsLeftOut = 6;
+
+int runBuild(const BuildOptions& build) {
+  // An interrupted build has no output yet (it is written atomically), so
+  // its rerun gets past this.
+  refuseToReplace(build.output, build.force);
+  const BuildReport r = svodag::build(build);
+  printReport(build, r);
+  return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
+}
+
+// --each: one build per input; a failed input is reported at the end and
+// the others go on (unless --strict).
+int runBuildEach(const BuildOptions& batch) {
+  std::filesystem::create_directories(batch.output);
+  std::vector<std::string> failures;
+  int worst = 0;
+  for (const std::string& input : batch.inputs) {
+    BuildOptions one = batch;
+    one.inputs = {input};
+    one.output = (std::filesystem::path(batch.output) / std::filesystem::path(input).stem()).string() + ".svdag";
+    if (!batch.workDir.empty()) one.workDir = (std::filesystem::path(batch.workDir) / std::filesystem::path(input).stem()).string();
+    try {
+      runBuild(one);
+    } catch (const Error& e) {
+      if (batch.strict) throw;
+      failures.push_back(input + ": " + e.what());
+      worst = std::max(worst, static_cast<int>(e.kind()));
+    }
+  }
+  for (const std::string& f : failures) std::fprintf(stderr, "svodag: failed: %s\n", f.c_str());
+  if (!failures.empty())
+    std::fprintf(stderr, "svodag: %zu of %zu inputs failed\n", failures.size(), batch.inputs.size());
+  return failures.empty() ? 0 : kSomeInputsLeftOut;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -83,6 +137,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", SVODAG_VERSION);
 
   BuildOptions build;
+  build.progress.clear();
   bool force = false;
   auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
   buildCmd->add_option("inputs", build.inputs, "meshes (.ply, .obj, .stl, .off, .drc); several build their union")->required();
@@ -93,7 +148,16 @@ int main(int argc, char** argv) {
   buildCmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
   buildCmd->add_flag("--skip-bad", build.skipBad, "drop triangles with bad indices or NaN vertices and report how many");
   buildCmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
-  buildCmd->add_flag("-f,--force", force, "replace the output if it exists");
+  buildCmd->add_flag("-f,--force", force, "replace the output if it exists, and start over in a work directory made for another build");
+  std::string memory;
+  buildCmd->add_option("--memory", memory, "bound on the build's resident memory, e.g. 512M, 4G (default: half of the machine's)");
+  buildCmd->add_option("--work", build.workDir, "work directory: a rerun of an interrupted build continues there (default: OUTPUT.work, removed when done)");
+  buildCmd->add_option("--tile-depth", build.tileDepth, "tiles of 2^K voxels per axis (default: from --memory); the output does not depend on it")->check(CLI::Range(3, 21));
+  buildCmd->add_option("--progress", build.progress, "human, json or none (default: human on a terminal, else none)");
+  buildCmd->add_flag("--keep-work", build.keepWork, "keep the bins and tile DAGs in the work directory");
+  bool each = false;
+  buildCmd->add_flag("--each", each, "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
+  buildCmd->add_flag("--strict", build.strict, "a bad input file fails the build (default: reported and left out)");
 
   std::string path;
   auto* infoCmd = app.add_subcommand("info", "header, depth and nodes per level of a .svdag file");
@@ -132,18 +196,10 @@ int main(int argc, char** argv) {
 
   try {
     if (*buildCmd) {
-      refuseToReplace(build.output, force);
-      const BuildReport r = buildInMemory(build);
-      if (r.skippedTriangles > 0)
-        std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
-      std::fprintf(stderr,
-                   "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided exactly), "
-                   "%llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s\n",
-                   build.output.c_str(), static_cast<unsigned long long>(r.triangles), static_cast<unsigned long long>(r.voxels),
-                   r.depth, build.mode.c_str(), build.fill.c_str(), static_cast<unsigned long long>(r.exactTests),
-                   static_cast<unsigned long long>(r.candidatePairs), static_cast<unsigned long long>(r.svoNodes),
-                   static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds);
-      return 0;
+      if (!memory.empty()) build.memoryBudget = parseByteSize(memory, "--memory");
+      if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
+      build.force = force;
+      return each ? runBuildEach(build) : runBuild(build);
     }
     if (*infoCmd) return runInfo(path);
     if (*verifyCmd) return runVerify(path);

@@ -1,4 +1,5 @@
 add_library(svodag_core
+  crash_point.cpp
   dag.cpp
   svo.cpp
   voxel_set.cpp

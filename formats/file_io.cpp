@@ -1,7 +1,11 @@
 #include "formats/file_io.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
+#include <xxhash.h>
+
+#include <signal.h>
 
 #include <cerrno>
 #include <cstring>
@@ -16,6 +20,54 @@ void throwIoError(const std::string& where, const std::string& action, int err, 
   std::string message = where + ": " + action + ": " + std::strerror(err);
   if (err == ENOSPC && !whenDiskFull.empty()) message += " (" + std::string(whenDiskFull) + ")";
   throw Error(ErrorKind::Io, message);
+}
+
+uint64_t fileChecksum(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throwIoError(path, "cannot open", errno);
+  XXH3_state_t* state = XXH3_createState();
+  XXH3_64bits_reset(state);
+  std::vector<char> buffer(size_t{1} << 20);
+  uint64_t offset = 0;
+  for (;;) {
+    const ssize_t n = ::read(fd, buffer.data(), buffer.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      ::close(fd);
+      XXH3_freeState(state);
+      throwIoError(path, "read failed at byte " + std::to_string(offset), err);
+    }
+    if (n == 0) break;
+    XXH3_64bits_update(state, buffer.data(), size_t(n));
+    offset += uint64_t(n);
+  }
+  ::close(fd);
+  const uint64_t sum = XXH3_64bits_digest(state);
+  XXH3_freeState(state);
+  return sum;
+}
+
+void dropPages(const void* begin, size_t bytes) {
+  const uintptr_t page = uintptr_t(::sysconf(_SC_PAGESIZE));
+  const uintptr_t from = (uintptr_t(begin) + page - 1) / page * page, to = (uintptr_t(begin) + bytes) / page * page;
+  if (to > from) ::madvise(reinterpret_cast<void*>(from), to - from, MADV_DONTNEED);
+}
+
+int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {
+  int removed = 0;
+  std::error_code error;
+  for (const auto& entry : std::filesystem::directory_iterator(directory.empty() ? "." : directory, error)) {
+    const std::string name = entry.path().filename().string();
+    const size_t mark = name.rfind(".tmp-");
+    if (mark == std::string::npos || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string pid = name.substr(mark + 5);
+    if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH) continue;  // its writer may still run
+    std::error_code ignored;
+    if (std::filesystem::remove(entry.path(), ignored)) ++removed;
+  }
+  return removed;
 }
 
 namespace {

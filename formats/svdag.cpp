@@ -232,6 +232,10 @@ SvdagFile& SvdagFile::operator=(SvdagFile&& other) noexcept {
   return *this;
 }
 
+void SvdagFile::releasePages() const {
+  if (mapping_) dropPages(mapping_, mappedBytes_);
+}
+
 SvdagFile::~SvdagFile() {
   if (mapping_) ::munmap(mapping_, mappedBytes_);
 }
@@ -242,39 +246,60 @@ void writeSvdag(const std::string& path, const DagView& dag, const WorldTransfor
     throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(dag.depth) + " with " +
                                          std::to_string(dag.interior.size() + 1) + " levels");
   if (dag.interior[0].empty()) throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
-  if (!transform.isValid()) throw Error(ErrorKind::Usage, path + ": the world transform is not finite or voxel size not positive");
   if (const std::string fault = findMinimalityFault(dag); !fault.empty())
     throw Error(ErrorKind::Internal, path + ": refusing to write a DAG that is not minimal: " + fault);
+  std::vector<LevelSource> levels;
+  for (auto words : dag.interior) levels.push_back({asBytes(words), {}, interiorNodeCount(words)});
+  levels.push_back({asBytes(dag.leaves), {}, dag.leaves.size()});
+  writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson);
+}
+
+void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
+                      const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
+                      const std::function<void()>& afterSection) {
+  if (depth < kMinDepth || depth > kMaxDepth || static_cast<int>(levels.size()) != depth - 1)
+    throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(depth) + " with " +
+                                         std::to_string(levels.size()) + " levels");
+  if (levels[0].nodes == 0) throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
+  if (!transform.isValid()) throw Error(ErrorKind::Usage, path + ": the world transform is not finite or voxel size not positive");
   const auto meta = nlohmann::json::parse(metadataJson, nullptr, false);
   if (meta.is_discarded() || !meta.is_object()) throw Error(ErrorKind::Internal, path + ": metadata is not a JSON object");
-
-  std::vector<std::span<const uint8_t>> sections;
-  for (auto words : dag.interior) sections.push_back(asBytes(words));
-  sections.push_back(asBytes(dag.leaves));
-  sections.push_back(asBytes(std::span<const char>(metadataJson)));
 
   FileHeader header{};
   std::memcpy(header.magic, kMagic, sizeof kMagic);
   header.version = kVersion;
-  header.depth = static_cast<uint32_t>(dag.depth);
-  header.sectionCount = static_cast<uint32_t>(sections.size());
+  header.depth = static_cast<uint32_t>(depth);
+  header.sectionCount = static_cast<uint32_t>(levels.size() + 1);
   for (int a = 0; a < 3; ++a) header.origin[a] = transform.origin[a];
   header.voxelSize = transform.voxelSize;
-  header.voxelCount = countTree(dag).voxels;
+  header.voxelCount = voxelCount;
 
-  std::vector<SectionEntry> table(sections.size());
+  std::vector<SectionEntry> table(levels.size() + 1);
   uint64_t offset = kTableOffset + table.size() * sizeof(SectionEntry);
-  for (size_t i = 0; i < sections.size(); ++i) {
-    const bool isMeta = i + 1 == sections.size();
-    const bool isLeaf = i + 2 == sections.size();
+  for (size_t i = 0; i < table.size(); ++i) {
+    const bool isMeta = i == levels.size();
+    const bool isLeaf = i + 1 == levels.size();
     offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
     table[i].kind = isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel;
     table[i].level = isMeta ? 0 : static_cast<uint32_t>(i);
     table[i].offset = offset;
-    table[i].length = sections[i].size();
-    table[i].itemCount = isMeta ? sections[i].size() : isLeaf ? dag.leaves.size() : interiorNodeCount(dag.interior[i]);
-    table[i].checksum = checksum(sections[i]);
-    offset += sections[i].size();
+    if (isMeta) {
+      table[i].length = table[i].itemCount = metadataJson.size();
+      table[i].checksum = checksum(asBytes(std::span<const char>(metadataJson)));
+    } else if (levels[i].file.empty()) {
+      table[i].length = levels[i].bytes.size();
+      table[i].itemCount = levels[i].nodes;
+      table[i].checksum = checksum(levels[i].bytes);
+    } else {
+      std::error_code error;
+      table[i].length = std::filesystem::file_size(levels[i].file, error);
+      if (error) throw Error(ErrorKind::Io, levels[i].file + ": cannot read its size: " + error.message());
+      table[i].itemCount = levels[i].nodes;
+      table[i].checksum = fileChecksum(levels[i].file);
+    }
+    if (!isMeta && table[i].length % (isLeaf ? 8 : 4) != 0)
+      throw Error(ErrorKind::Internal, path + ": level " + std::to_string(i) + " is not a whole number of words");
+    offset += table[i].length;
   }
   header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
   header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));
@@ -282,10 +307,36 @@ void writeSvdag(const std::string& path, const DagView& dag, const WorldTransfor
   AtomicFileWriter out(path);
   out.write(&header, sizeof header);
   out.write(table.data(), table.size() * sizeof(SectionEntry));
-  for (size_t i = 0; i < sections.size(); ++i) {
+  std::vector<char> buffer;
+  for (size_t i = 0; i < table.size(); ++i) {
     out.padTo(table[i].offset);
-    out.write(sections[i].data(), sections[i].size());
+    if (i == levels.size()) {
+      out.write(metadataJson.data(), metadataJson.size());
+    } else if (levels[i].file.empty()) {
+      out.write(levels[i].bytes.data(), levels[i].bytes.size());
+    } else {
+      buffer.resize(size_t{1} << 20);
+      const int fd = ::open(levels[i].file.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd < 0) throwIoError(levels[i].file, "cannot open", errno);
+      uint64_t copied = 0;
+      for (;;) {
+        const ssize_t n = ::read(fd, buffer.data(), buffer.size());
+        if (n < 0 && errno == EINTR) continue;
+        if (n < 0) {
+          const int err = errno;
+          ::close(fd);
+          throwIoError(levels[i].file, "read failed at byte " + std::to_string(copied), err);
+        }
+        if (n == 0) break;
+        out.write(buffer.data(), size_t(n));
+        copied += uint64_t(n);
+      }
+      ::close(fd);
+      if (copied != table[i].length) throw Error(ErrorKind::Io, levels[i].file + ": changed while it was copied");
+    }
+    if (afterSection) afterSection();
   }
+  if (out.written() != offset) throw Error(ErrorKind::Internal, path + ": wrote " + std::to_string(out.written()) + " bytes, laid out " + std::to_string(offset));
   out.commit();
 }
 

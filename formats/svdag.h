@@ -4,6 +4,7 @@
 // will trust before it returns, so a truncated, corrupt or hostile file is a
 // svodag::Error (kind Format) naming the file, the section and the fault.
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <string>
@@ -36,6 +37,8 @@ class SvdagFile {
 
   const SvdagContents& contents() const { return contents_; }
   const std::string& path() const { return path_; }
+  // The whole mapping's resident pages back to the kernel (see dropPages).
+  void releasePages() const;
 
  private:
   SvdagFile() = default;
@@ -44,6 +47,24 @@ class SvdagFile {
   size_t mappedBytes_ = 0;
   SvdagContents contents_;
 };
+
+// One level of a DAG to be written, root first: interior words (u32) or, for
+// the last level, leaf masks (u64); in memory, or in a file of raw bytes
+// (the out-of-core merge writes its levels to files).
+struct LevelSource {
+  std::span<const uint8_t> bytes;  // used when `file` is empty
+  std::string file;
+  uint64_t nodes = 0;
+};
+
+// Writes a .svdag atomically from levels that the caller vouches are a
+// minimal canonical DAG of `voxelCount` voxels (the merge builds them so;
+// `svodag verify` checks it). The bytes are those writeSvdag gives for the
+// same DAG. File levels are read twice: once for the checksums, once to copy.
+// `afterSection` runs after each section is written (progress, fault injection).
+void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
+                      const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
+                      const std::function<void()>& afterSection = {});
 
 // Writes the DAG atomically. `metadataJson` must be a JSON object; the
 // writer refuses an empty DAG and a non-canonical one.

@@ -8,8 +8,13 @@ target_link_libraries(svodag_exact PRIVATE CGAL::CGAL)
 add_library(svodag_pipeline
   brick_map.cpp
   build.cpp
+  merge.cpp
+  partition.cpp
+  progress.cpp
   reduce.cpp
+  tile.cpp
   voxelize.cpp
+  workdir.cpp
 )
 add_library(svodag::pipeline ALIAS svodag_pipeline)
 target_link_libraries(svodag_pipeline

@@ -1,22 +1,40 @@
 #include "pipeline/build.h"
 
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
 #include <span>
 #include <thread>
 #include <nlohmann/json.hpp>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "core/svo.h"
+#include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
 #include "formats/mesh/triangle_stream.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
+#include "pipeline/merge.h"
 #include "pipeline/parallel.h"
+#include "pipeline/partition.h"
+#include "pipeline/progress.h"
 #include "pipeline/reduce.h"
+#include "pipeline/tile.h"
 #include "pipeline/voxelize.h"
+#include "pipeline/workdir.h"
 
 namespace svodag {
+
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -28,25 +46,51 @@ struct SceneScan {
   uint64_t skipped = 0;
 };
 
-// Pass 1: the bounds of every triangle of every input (their union is the scene).
-SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& read) {
+void include(Bounds& bounds, bool& any, const Point3& v) {
+  if (!any) bounds.min = bounds.max = v, any = true;
+  for (int a = 0; a < 3; ++a) {
+    bounds.min[a] = std::min(bounds.min[a], v[a]);
+    bounds.max[a] = std::max(bounds.max[a], v[a]);
+  }
+}
+
+// Pass 1: the bounds of every triangle of every input (their union is the
+// scene). With `badInputs`, an input that fails to read is left out and
+// named there, instead of failing the build.
+SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& read, Progress* progress = nullptr,
+                    std::vector<std::pair<size_t, std::string>>* badInputs = nullptr) {
   SceneScan scan;
   bool any = false;
   std::vector<Triangle> batch;
-  for (const std::string& path : inputs) {
-    auto stream = openTriangleStream(path, read);
-    while (stream->next(batch, kBatchTriangles) > 0) {
-      for (const Triangle& t : batch)
-        for (const Point3& v : t.v) {
-          if (!any) scan.bounds.min = scan.bounds.max = v, any = true;
-          for (int a = 0; a < 3; ++a) {
-            scan.bounds.min[a] = std::min(scan.bounds.min[a], v[a]);
-            scan.bounds.max[a] = std::max(scan.bounds.max[a], v[a]);
-          }
-        }
-      scan.triangles += batch.size();
+  for (size_t index = 0; index < inputs.size(); ++index) {
+    const std::string& path = inputs[index];
+    SceneScan file;
+    bool fileAny = false;
+    try {
+      auto stream = openTriangleStream(path, read);
+      while (stream->next(batch, kBatchTriangles) > 0) {
+        for (const Triangle& t : batch)
+          for (const Point3& v : t.v) include(file.bounds, fileAny, v);
+        file.triangles += batch.size();
+        if (progress) progress->addTriangles(batch.size());
+        crashPoint("scan-batch");
+      }
+      file.skipped = stream->skippedTriangles();
+    } catch (const Error& e) {
+      if (!badInputs || e.kind() != ErrorKind::Input) throw;
+      badInputs->push_back({index, e.what()});
+      continue;
     }
-    scan.skipped += stream->skippedTriangles();
+    if (progress) progress->advance();
+    if (fileAny) include(scan.bounds, any, file.bounds.min), include(scan.bounds, any, file.bounds.max);
+    scan.triangles += file.triangles;
+    scan.skipped += file.skipped;
+  }
+  if (badInputs && badInputs->size() == inputs.size()) {
+    // Nothing is left to build: the inputs' own errors are the message.
+    std::string all;
+    for (const auto& bad : *badInputs) all += (all.empty() ? "" : "\n") + bad.second;
+    throw Error(ErrorKind::Input, all);
   }
   if (scan.triangles == 0)
     throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0] : "the input meshes") + ": no triangles");
@@ -151,6 +195,419 @@ BuildReport buildInMemory(const BuildOptions& options) {
   report.fileBytes = writeVoxels(options.output, voxels, transform,
                                  buildMetadata(options, depth, transform, report.triangles, report.skippedTriangles, report.voxels), &report);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return report;
+}
+
+// ---- The tiled build ------------------------------------------------------
+
+namespace {
+
+// Bytes one tile build needs per voxel of the tile's surface: bricks in the
+// brick map, its sort scratch, the octree and the reduction's tables
+// (measured on the scans in ../shared/data: docs/scaling.md).
+constexpr double kTileBytesPerFaceVoxel = 48.0;
+// A surface crosses a tile of edge n in up to about 3 n^2 voxels.
+constexpr double kFaceVoxelsPerTileFace = 3.0;
+// The merge maps tiles' files; each tile is one mapping (vm.max_map_count).
+constexpr uint64_t kMaxTiles = 20000;
+
+struct InputFile {
+  std::string path;
+  uint64_t bytes = 0;
+  int64_t mtimeNs = 0;
+  uint64_t checksum = 0;
+};
+
+InputFile describeInput(const std::string& path) {
+  struct stat st{};
+  if (::stat(path.c_str(), &st) != 0) throwIoError(path, "cannot read", errno);
+  InputFile in;
+  in.path = std::filesystem::absolute(path).lexically_normal().string();
+  in.bytes = uint64_t(st.st_size);
+  in.mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
+  in.checksum = fileChecksum(path);
+  return in;
+}
+
+// What the work directory is for: the inputs as they are now and every
+// parameter that changes the output (not threads or memory: they do not).
+std::string manifestJson(const std::vector<InputFile>& inputs, const BuildOptions& o, int tileDepth) {
+  nlohmann::json files = nlohmann::json::array();
+  for (const InputFile& f : inputs)
+    files.push_back({{"path", f.path}, {"bytes", f.bytes}, {"mtime_ns", f.mtimeNs}, {"xxh3", hex64(f.checksum)}});
+  return nlohmann::json{{"svodag_work", 1},
+                        {"inputs", files},
+                        {"parameters",
+                         {{"depth", o.depth},
+                          {"voxel_size", o.voxelSize},
+                          {"mode", o.mode},
+                          {"fill", o.fill},
+                          {"skip_bad", o.skipBad},
+                          {"strict", o.strict},
+                          {"tile_depth", tileDepth}}}}
+      .dump(2);
+}
+
+std::string readText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+void writeText(const std::string& path, const std::string& text) {
+  AtomicFileWriter out(path);
+  out.write(text.data(), text.size());
+  out.commit();
+}
+
+// Refuses a stage that would fill the disk, before it starts.
+void checkFreeSpace(const std::string& dir, uint64_t needed, const std::string& stage) {
+  struct statvfs fs{};
+  if (::statvfs(dir.c_str(), &fs) != 0) return;  // cannot tell: the writes will report it
+  const uint64_t free = uint64_t(fs.f_bavail) * fs.f_frsize;
+  if (free < needed)
+    throw Error(ErrorKind::Io, dir + ": " + stage + " needs about " + std::to_string(needed >> 20) + " MiB, " +
+                                   std::to_string(free >> 20) + " MiB are free (nothing finished was lost; free some space and run the same command again)");
+}
+
+uint64_t filesBytes(const std::vector<std::string>& paths) {
+  uint64_t total = 0;
+  for (const auto& p : paths) {
+    std::error_code error;
+    total += std::filesystem::file_size(p, error);
+  }
+  return total;
+}
+
+// The journal's finished tiles: index -> (voxels, bytes, checksum, svo nodes).
+struct TileRecord {
+  uint64_t voxels = 0, bytes = 0, checksum = 0, svoNodes = 0, openRays = 0;
+};
+
+std::vector<std::string> tileEntry(uint64_t tile, const TileRecord& r) {
+  return {"tile", hex64(tile), std::to_string(r.voxels), std::to_string(r.bytes), hex64(r.checksum), std::to_string(r.svoNodes),
+          std::to_string(r.openRays)};
+}
+
+}  // namespace
+
+uint64_t defaultMemoryBudget() {
+  uint64_t total = uint64_t(::sysconf(_SC_PHYS_PAGES)) * uint64_t(::sysconf(_SC_PAGESIZE));
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");
+  uint64_t limit = 0;
+  if (cgroup >> limit && limit > 0) total = std::min(total, limit);
+  return std::max<uint64_t>(total / 2, uint64_t{64} << 20);
+}
+
+uint64_t parseByteSize(const std::string& text, const std::string& what) {
+  size_t used = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &used);
+  } catch (...) {
+    used = 0;
+  }
+  const std::string unit = text.substr(used);
+  double scale = 1;
+  if (unit == "K" || unit == "k" || unit == "KiB") scale = 1024.0;
+  else if (unit == "M" || unit == "m" || unit == "MiB") scale = 1024.0 * 1024;
+  else if (unit == "G" || unit == "g" || unit == "GiB") scale = 1024.0 * 1024 * 1024;
+  else if (unit == "T" || unit == "t" || unit == "TiB") scale = 1024.0 * 1024 * 1024 * 1024;
+  else if (!unit.empty()) used = 0;
+  if (used == 0 || !(value > 0) || value * scale > 1e18)
+    throw Error(ErrorKind::Usage, what + ": '" + text + "' is not a size (for example 512M, 2G)");
+  return uint64_t(value * scale);
+}
+
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads) {
+  // Half of the budget goes to the tiles in flight, one per thread; the rest
+  // is for the bins being read, the merge and the reporter.
+  const double perTile = double(memoryBudget) * 0.5 / std::max(1, threads);
+  int k = kMinDepth;
+  while (k < depth && kTileBytesPerFaceVoxel * kFaceVoxelsPerTileFace * std::pow(4.0, k + 1) <= perTile) ++k;
+  // At least 512 tiles' worth of grid when the grid allows it, so that the
+  // threads have many tiles to share; not so many that the merge maps too many.
+  k = std::min(k, std::max(kMinDepth, depth - 3));
+  while (depth - k > 6 && k < depth) ++k;
+  return k;
+}
+
+BuildReport build(const BuildOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
+  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+  if (options.output.empty()) throw Error(ErrorKind::Usage, "build: no output file");
+  const VoxelMode mode = parseMode(options.mode);
+  const Fill fill = parseFill(options.fill);
+  Progress progress(parseProgressFormat(options.progress));
+  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const uint64_t budget = options.memoryBudget > 0 ? options.memoryBudget : defaultMemoryBudget();
+  ReadOptions read;
+  read.skipBad = options.skipBad;
+  read.vertexMemoryBudget = budget / 4;
+
+  // The work directory: a rerun of the same build continues; a different
+  // build is refused unless --force.
+  const bool defaultWork = options.workDir.empty();
+  const std::string workRoot = defaultWork ? options.output + ".work" : options.workDir;
+  WorkDir work(workRoot);
+  read.temporaryDirectory = work.root();
+  // What a killed run was writing when it died.
+  const fs::path outputPath(options.output);
+  removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
+  for (const char* sub : {"", "/bins", "/tiles", "/levels"}) removeStaleTemporaries(work.root() + sub);
+  std::vector<InputFile> inputs;
+  for (const std::string& path : options.inputs) inputs.push_back(describeInput(path));
+  BuildReport report;
+  Journal journal(work.journal());
+  const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
+
+  // Stage 1: scan (bounds and counts) unless the journal has it.
+  auto findEntry = [&](const std::string& step) -> const std::vector<std::string>* {
+    const auto& entries = journal.entries();  // the last entry of a step counts
+    for (auto it = entries.rbegin(); it != entries.rend(); ++it)
+      if (!it->empty() && (*it)[0] == step) return &*it;
+    return nullptr;
+  };
+  // A manifest that matches in everything but the tile depth is this build's:
+  // its scan can be trusted, and its tile depth is kept unless one is given.
+  const std::string before = readText(work.manifest());
+  if (before.empty()) {
+    // No manifest: whatever else is there is not known to be this build's.
+    journal.clear();
+    work.removeArtifacts();
+  }
+  auto manifestFor = [&](int tileDepth) { return manifestJson(inputs, options, tileDepth); };
+  SceneScan scan;
+  std::vector<std::pair<size_t, std::string>> badInputs;
+  std::vector<std::string> goodInputs;
+  int depth = options.depth;
+  int tileDepth = options.tileDepth;
+  const std::vector<std::string>* scanEntry = nullptr;
+  if (!before.empty()) {
+    auto old = nlohmann::json::parse(before, nullptr, false);
+    auto now = nlohmann::json::parse(manifestFor(0), nullptr, false);
+    if (!old.is_discarded() && old.contains("parameters") && old["parameters"].is_object()) {
+      const int oldTileDepth = old["parameters"].value("tile_depth", 0);
+      old["parameters"].erase("tile_depth");
+      now["parameters"].erase("tile_depth");
+      if (old == now) {
+        scanEntry = findEntry("scan");
+        if (tileDepth == 0) tileDepth = oldTileDepth;
+      }
+    }
+  }
+  if (scanEntry && scanEntry->size() >= 9) {
+    const auto& e = *scanEntry;
+    scan.triangles = std::stoull(e[1]);
+    scan.skipped = std::stoull(e[2]);
+    for (int a = 0; a < 3; ++a) {
+      scan.bounds.min[a] = parseExactDouble(e[3 + a], work.journal());
+      scan.bounds.max[a] = parseExactDouble(e[6 + a], work.journal());
+    }
+    for (size_t i = 9; i < e.size(); ++i) badInputs.push_back({std::stoull(e[i]), "left out (see the first run's report)"});
+  } else {
+    progress.beginStage("scan", options.inputs.size(), "files");
+    scan = scanScene(options.inputs, read, &progress, options.strict ? nullptr : &badInputs);
+    progress.endStage();
+  }
+  for (size_t i = 0; i < options.inputs.size(); ++i)
+    if (std::none_of(badInputs.begin(), badInputs.end(), [&](const auto& b) { return b.first == i; })) goodInputs.push_back(options.inputs[i]);
+  for (const auto& b : badInputs) report.skippedInputs.push_back(b.second);
+
+  WorldTransform transform;
+  if (options.voxelSize > 0) {
+    depth = depthForVoxelSize(scan.bounds, options.voxelSize, sceneName);
+    transform = {scan.bounds.min, options.voxelSize};
+  } else {
+    transform = fitGrid(scan.bounds, depth, sceneName);
+  }
+  if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads);
+  if (tileDepth < kMinDepth || tileDepth > depth)
+    throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": must lie in [" + std::to_string(kMinDepth) + ", " +
+                                      std::to_string(depth) + "] (the grid's depth)");
+  const TileGrid grid{depth, tileDepth};
+  if (grid.tileLevels() > 7) throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": too many tiles; give at least " + std::to_string(depth - 7));
+  const std::string manifest = manifestFor(tileDepth);
+  if (const std::string differences = before.empty() ? "" : manifestDifferences(before, manifest); !differences.empty()) {
+    if (!options.force)
+      throw Error(ErrorKind::Usage, work.root() + ": this work directory holds another build; what differs:\n" + differences +
+                                        "give --force to start over, or another --work directory");
+    journal.clear();
+    work.removeArtifacts();
+  }
+  if (before != manifest) writeText(work.manifest(), manifest);
+  if (!findEntry("scan")) {
+    std::vector<std::string> e = {"scan", std::to_string(scan.triangles), std::to_string(scan.skipped)};
+    for (int a = 0; a < 3; ++a) e.push_back(exactDouble(scan.bounds.min[a]));
+    for (int a = 0; a < 3; ++a) e.push_back(exactDouble(scan.bounds.max[a]));
+    for (const auto& b : badInputs) e.push_back(std::to_string(b.first));
+    journal.append(e);
+  }
+  report.triangles = scan.triangles;
+  report.skippedTriangles = scan.skipped;
+  report.depth = depth;
+  report.tileDepth = tileDepth;
+  report.memoryBudget = budget;
+
+  // Stage 2: partition the triangles into bins, unless the bins are there
+  // and match the journal.
+  const BinBy binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile;
+  bool binsReady = false;
+  if (const auto* e = findEntry("partition"); e && e->size() >= 5) {
+    std::error_code error;
+    binsReady = std::filesystem::exists(work.binIndex(), error) && std::filesystem::exists(work.bins(), error) &&
+                std::filesystem::file_size(work.bins(), error) == std::stoull((*e)[3]) &&
+                fileChecksum(work.binIndex()) == parseHex64((*e)[4], work.journal());
+    report.binnedTriangles = std::stoull((*e)[1]);
+  }
+  if (!binsReady) {
+    checkFreeSpace(work.root(), uint64_t(double(scan.triangles) * sizeof(Triangle) * 1.5) + (16u << 20), "partitioning the triangles");
+    progress.beginStage("partition", scan.triangles, "triangles");
+    TrianglePartitioner partitioner(grid, transform, binBy, work.bins(), work.binIndex(), budget / 4);
+    std::vector<Triangle> batch;
+    for (const std::string& path : goodInputs) {
+      auto stream = openTriangleStream(path, read);
+      while (stream->next(batch, kBatchTriangles) > 0) {
+        partitioner.add(batch);
+        progress.advance(batch.size());
+        progress.addTriangles(batch.size());
+        crashPoint("partition-batch");
+      }
+    }
+    const PartitionSummary summary = partitioner.finish();
+    crashPoint("partition-done");
+    journal.append({"partition", std::to_string(summary.records), std::to_string(summary.bins), std::to_string(summary.binBytes),
+                    hex64(summary.indexChecksum)});
+    report.binnedTriangles = summary.records;
+    progress.endStage();
+  }
+  const TriangleBins bins(work.bins(), work.binIndex());
+
+  // Stage 3: the tiles. Each bin feeds its tile (or, for solid fill, every
+  // tile of its column). Tiles the journal has, whose files check out, stay.
+  std::vector<uint64_t> tiles;
+  if (binBy == BinBy::Tile) {
+    tiles = bins.bins();
+  } else {
+    for (uint64_t column : bins.bins())
+      for (int64_t tz = 0; tz < grid.tilesPerAxis(); ++tz)
+        tiles.push_back(grid.tileIndex(int64_t(column / uint64_t(grid.tilesPerAxis())), int64_t(column % uint64_t(grid.tilesPerAxis())), tz));
+    std::sort(tiles.begin(), tiles.end());
+  }
+  auto binOf = [&](uint64_t tile) { return binBy == BinBy::Tile ? tile : grid.columnOf(tile); };
+  std::map<uint64_t, TileRecord> finished;
+  for (const auto& e : journal.entries())
+    if (e.size() == 7 && e[0] == "tile")
+      finished[parseHex64(e[1], work.journal())] = {std::stoull(e[2]), std::stoull(e[3]), parseHex64(e[4], work.journal()),
+                                                    std::stoull(e[5]), std::stoull(e[6])};
+  std::vector<uint64_t> todo;
+  for (uint64_t tile : tiles) {
+    const auto it = finished.find(tile);
+    bool good = it != finished.end();
+    if (good && it->second.voxels > 0) {
+      std::error_code error;
+      good = std::filesystem::exists(work.tile(tile), error) && std::filesystem::file_size(work.tile(tile), error) == it->second.bytes &&
+             fileChecksum(work.tile(tile)) == it->second.checksum;
+    }
+    if (good) ++report.tilesReused;
+    else todo.push_back(tile);
+  }
+  // The largest bins first, so that no thread is left with a big one at the end.
+  report.tilesBuilt = todo.size();
+  std::stable_sort(todo.begin(), todo.end(), [&](uint64_t a, uint64_t b) { return bins.triangles(binOf(a)) > bins.triangles(binOf(b)); });
+  checkFreeSpace(work.root(), 64u << 20, "building the tiles");
+  progress.beginStage("tiles", tiles.size(), "tiles");
+  progress.advance(report.tilesReused);
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex finishedLock;
+  VoxelizeStats totals;
+  onThreads(std::min<int>(threads, int(std::max<size_t>(1, todo.size()))), [&](int) {
+    try {
+      for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
+        const uint64_t tile = todo[i];
+        const TileOutcome outcome = buildTile(grid, tile, bins, binOf(tile), transform, mode, fill, work.tile(tile));
+        crashPoint("tile-built");
+        // Solid fill: each tile of a column sees the column's open rays; count them once.
+        const bool countRays = binBy == BinBy::Tile || grid.tileCoord(tile).z == 0;
+        const TileRecord record{outcome.voxels, outcome.fileBytes, outcome.fileChecksum, outcome.svoNodes, countRays ? outcome.voxelize.openRays : 0};
+        journal.append(tileEntry(tile, record));
+        crashPoint("tile-journaled");
+        {
+          std::lock_guard guard(finishedLock);
+          finished[tile] = record;
+          totals.candidatePairs += outcome.voxelize.candidatePairs;
+          totals.exactTests += outcome.voxelize.exactTests;
+        }
+        progress.advance();
+        progress.addVoxels(outcome.voxels);
+      }
+    } catch (...) {
+      failed = true;
+      throw;
+    }
+  });
+  progress.endStage();
+  report.candidatePairs = totals.candidatePairs;
+  report.exactTests = totals.exactTests;
+
+  std::vector<TileDagFile> tileFiles;
+  uint64_t openRays = 0;
+  for (uint64_t tile : tiles) {
+    const TileRecord& r = finished.at(tile);
+    report.voxels += r.voxels;
+    report.svoNodes += r.svoNodes;
+    openRays += r.openRays;
+    if (r.voxels > 0) tileFiles.push_back({tile, work.tile(tile)});
+  }
+  report.tiles = tileFiles.size();
+  if (tileFiles.empty())
+    throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
+                                                                        std::to_string(openRays) + " rays met it an odd number of times)"
+                                                                  : ": no voxels (the mesh lies outside the grid)"));
+  if (tileFiles.size() > kMaxTiles)
+    throw Error(ErrorKind::Usage, std::to_string(tileFiles.size()) + " tiles hold voxels, the merge takes at most " + std::to_string(kMaxTiles) +
+                                      ": give a larger --tile-depth (or more --memory)");
+
+  // Stage 4: merge the tiles level by level, then the levels above them.
+  std::vector<std::string> tilePaths;
+  for (const auto& t : tileFiles) tilePaths.push_back(t.path);
+  checkFreeSpace(work.root(), filesBytes(tilePaths), "merging the tiles");
+  progress.beginStage("merge", uint64_t(depth - 1), "levels");
+  const MergedDag merged = mergeTileDags(grid, tileFiles, [&](int g) { return work.level(g); }, [&](int) {
+    progress.advance();
+    crashPoint("merge-level");
+  });
+  progress.advance(uint64_t(grid.tileLevels()));
+  progress.endStage();
+  for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;
+
+  // Stage 5: the file, atomically: it exists whole or not at all.
+  const std::string outputDir = std::filesystem::path(options.output).parent_path().string();
+  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20), "writing " + options.output);
+  progress.beginStage("write", 1, "files");
+  BuildOptions described = options;
+  described.inputs = goodInputs;
+  writeSvdagLevels(options.output, depth, merged.levels(), transform, report.voxels,
+                   buildMetadata(described, depth, transform, report.triangles, report.skippedTriangles, report.voxels),
+                   [] { crashPoint("write-section"); });
+  report.fileBytes = std::filesystem::file_size(options.output);
+  journal.append({"done", hex64(fileChecksum(options.output)), std::to_string(report.fileBytes)});
+  progress.advance();
+  progress.endStage();
+
+  if (defaultWork && !options.keepWork) {
+    std::error_code error;
+    std::filesystem::remove_all(work.root(), error);
+  } else if (!options.keepWork) {
+    work.removeArtifacts();
+  }
+  report.peakResidentBytes = currentMemoryUse().peak;
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  progress.finish(nlohmann::json{{"output", options.output}, {"voxels", report.voxels}, {"dag_nodes", report.dagNodes},
+                                 {"file_bytes", report.fileBytes}, {"tiles", report.tiles}, {"tiles_reused", report.tilesReused},
+                                 {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}
+                      .dump());
   return report;
 }
 

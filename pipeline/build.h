@@ -1,7 +1,10 @@
 #pragma once
-// The build driver: meshes in, one .svdag file out. Triangles stream from
-// the readers in two passes (bounds, then voxels); the voxels and the DAG are
-// in memory until the out-of-core build lands (docs/architecture.md).
+// The build driver: meshes in, one .svdag file out, out of core
+// (docs/architecture.md): scan the inputs, partition the triangles into tile
+// bins on disk, build each tile's minimal DAG, merge the tiles level by
+// level, write the file. A work directory holds the steps done so far, so
+// an interrupted build resumes. buildInMemory() is the same job without
+// tiles, kept as the reference the tiled build must equal byte for byte.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -17,6 +20,15 @@ struct BuildOptions {
   std::string fill = "surface";
   int threads = 0;  // 0: one per core
   bool skipBad = false;  // drop bad triangles (and count them) instead of failing
+
+  // The tiled build only:
+  uint64_t memoryBudget = 0;  // bytes; 0: defaultMemoryBudget()
+  std::string workDir;        // empty: OUTPUT.work beside the output, removed once the file is written
+  int tileDepth = 0;          // 0: from the memory budget
+  std::string progress = "none";  // human, json or none (pipeline/progress.h)
+  bool force = false;         // start over in a work directory made for another build
+  bool strict = false;        // a bad input file fails the build instead of being skipped
+  bool keepWork = false;      // keep the bins and tiles after the file is written
 };
 
 struct BuildReport {
@@ -28,11 +40,27 @@ struct BuildReport {
   uint64_t fileBytes = 0;
   uint64_t candidatePairs = 0;
   uint64_t exactTests = 0;
+  uint64_t tiles = 0;          // non-empty tiles
+  uint64_t tilesReused = 0;    // found finished in the work directory
+  uint64_t tilesBuilt = 0;     // built by this run (empty ones included)
+  int tileDepth = 0;
+  uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)
+  uint64_t peakResidentBytes = 0;
+  uint64_t memoryBudget = 0;
+  std::vector<std::string> skippedInputs;  // "file: reason" for inputs left out
   int depth = 0;
   double seconds = 0.0;
 };
 
+BuildReport build(const BuildOptions& options);
 BuildReport buildInMemory(const BuildOptions& options);
+
+// Half of the machine's memory, or of the cgroup's limit when lower.
+uint64_t defaultMemoryBudget();
+// "512M", "2G", "1.5G", "1048576" -> bytes (K, M, G, T are powers of 1024).
+uint64_t parseByteSize(const std::string& text, const std::string& what);
+// The tile depth for a grid depth, a memory budget and thread count.
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads);
 
 // The active voxels of an OpenVDB grid as a .svdag file (same world transform).
 // An empty gridName takes the file's first grid.

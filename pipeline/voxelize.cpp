@@ -96,10 +96,6 @@ int exactNormalSign(const Vec3 v[3], int axis) {
   return exactOrientation2d(v[0][a], v[0][b], v[1][a], v[1][b], v[2][a], v[2][b]);
 }
 
-struct CellRange {
-  int64_t lo[3], hi[3];
-  bool empty() const { return lo[0] > hi[0] || lo[1] > hi[1] || lo[2] > hi[2]; }
-};
 
 // Every test of the conservative fast path for one triangle, as affine
 // functions of the cell (pa, pb, pc) that must all be >= 0 for the cell to
@@ -217,6 +213,12 @@ CellRange touchedCells(const Vec3 v[3], int64_t gridSize) {
   return r;
 }
 
+CellRange intersect(const CellRange& r, const CellRange& window) {
+  CellRange out;
+  for (int a = 0; a < 3; ++a) out.lo[a] = std::max(r.lo[a], window.lo[a]), out.hi[a] = std::min(r.hi[a], window.hi[a]);
+  return out;
+}
+
 bool outsideGrid(const Vec3 v[3], int64_t gridSize) {
   for (int a = 0; a < 3; ++a) {
     const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
@@ -248,6 +250,7 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
 
 Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
     : transform_(transform), depth_(depth), gridSize_(int64_t{1} << depth), mode_(mode), fill_(fill) {
+  for (int a = 0; a < 3; ++a) window_.lo[a] = 0, window_.hi[a] = gridSize_ - 1;
   if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
   if (!transform.isValid()) throw Error(ErrorKind::Usage, "the world transform is not valid");
 }
@@ -275,8 +278,12 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
 }
 
 void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
+  // `range` bounds the error estimates; `loop` (range within the window) bounds
+  // the cells visited, so a window changes which cells are visited, never how
+  // a cell is decided.
   const CellRange range = touchedCells(v, gridSize_);
-  if (range.empty()) return;
+  const CellRange loop = intersect(range, window_);
+  if (loop.empty()) return;
   auto exact = [&](const int64_t cell[3]) {
     ++stats_.exactTests;
     if (exactTriangleTouchesCell(v[0], v[1], v[2], {cell[0], cell[1], cell[2]})) bricks_.set(cell[0], cell[1], cell[2]);
@@ -302,7 +309,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     }
     const Vec3 d = sub(*q, *p);
     int64_t cell[3];
-    for (int64_t k = range.lo[longest]; k <= range.hi[longest]; ++k) {
+    for (int64_t k = loop.lo[longest]; k <= loop.hi[longest]; ++k) {
       double t0 = 0, t1 = 1;
       if (d[longest] != 0) {
         t0 = std::clamp((double(k) - (*p)[longest]) / d[longest], 0.0, 1.0);
@@ -312,8 +319,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       for (int a = 0; a < 3; ++a) {
         const double x0 = (*p)[a] + d[a] * t0, x1 = (*p)[a] + d[a] * t1;
         const double margin = 1e-9 * (1 + std::abs(x0) + std::abs(x1));
-        lo2[a] = std::max(range.lo[a], int64_t(std::ceil(std::min(x0, x1) - margin)) - 1);
-        hi2[a] = std::min(range.hi[a], int64_t(std::floor(std::max(x0, x1) + margin)));
+        lo2[a] = std::max(loop.lo[a], int64_t(std::ceil(std::min(x0, x1) - margin)) - 1);
+        hi2[a] = std::min(loop.hi[a], int64_t(std::floor(std::max(x0, x1) + margin)));
       }
       lo2[longest] = hi2[longest] = k;
       for (cell[0] = lo2[0]; cell[0] <= hi2[0]; ++cell[0])
@@ -349,11 +356,11 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
-  for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
+  for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
     // The columns of this row that the projection onto (a, b) may touch: an
     // approximate interval, one column wider on each side; each column in it
     // is still decided by the rigorous test.
-    int64_t pbFirst = range.lo[b], pbLast = range.hi[b];
+    int64_t pbFirst = loop.lo[b], pbLast = loop.hi[b];
     if (!exactOnly && !tests.columnAlways) {
       double lo = double(pbFirst) - 1, hi = double(pbLast) + 1;
       for (int i = 0; i < 3; ++i) {
@@ -372,8 +379,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
-      const int64_t first = std::max<int64_t>(range.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
-      const int64_t last = std::min<int64_t>(range.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
+      const int64_t first = std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
+      const int64_t last = std::min<int64_t>(loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       if (first > last) continue;
       cell[a] = pa;
       cell[b] = pb;
@@ -406,7 +413,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
 }
 
 void Voxelizer::thin(const Vec3 v[3]) {
-  const CellRange range = touchedCells(v, gridSize_);
+  const CellRange range = intersect(touchedCells(v, gridSize_), window_);
   if (range.empty()) return;
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
   const int c = dominantAxis(n);
@@ -434,7 +441,7 @@ void Voxelizer::thin(const Vec3 v[3]) {
       if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
       const double t = std::clamp((planeOffset - n[a] * ca - n[b] * cb) / n[c], cLo, cHi);
       const int64_t pc = cellOfHeight(t, n[c] > 0 ? 1 : -1, gridSize_);
-      if (pc < 0 || pc >= gridSize_) continue;
+      if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
       cell[a] = pa, cell[b] = pb, cell[c] = pc;
       ++stats_.candidatePairs;
       bricks_.set(cell[0], cell[1], cell[2]);
@@ -459,15 +466,15 @@ void Voxelizer::sample(const Vec3 v[3]) {
     }
     const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
-    const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
-    const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
+    const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
+    const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
     for (int64_t pa = first(a); pa <= last(a); ++pa)
       for (int64_t pb = first(b); pb <= last(b); ++pb) {
         const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
         if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
         const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
         const int64_t pc = cellOfHeight(std::isfinite(t) ? std::clamp(t, cLo, cHi) : 0.5 * (cLo + cHi), n[c] > 0 ? 1 : -1, gridSize_);
-        if (pc < 0 || pc >= gridSize_) continue;
+        if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
         cell[a] = pa, cell[b] = pb, cell[c] = pc;
         ++stats_.candidatePairs;
         bricks_.set(cell[0], cell[1], cell[2]);
@@ -492,8 +499,10 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
   bool owns[3];
   for (int i = 0; i < 3; ++i) owns[i] = ownsEdge(*p[i], *p[(i + 1) % 3]);
   const double zLo = std::min({v[0][2], v[1][2], v[2][2]}), zHi = std::max({v[0][2], v[1][2], v[2][2]});
-  const auto first = [&](int axis) { return firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})); };
-  const auto last = [&](int axis) { return lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_); };
+  // The window limits the rays (x, y), never the crossings along a ray: the
+  // parity of a centre depends on every crossing below it.
+  const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
+  const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
   for (int64_t x = first(0); x <= last(0); ++x)
     for (int64_t y = first(1); y <= last(1); ++y) {
       const double cx = double(x) + 0.5, cy = double(y) + 0.5;
@@ -533,13 +542,20 @@ void Voxelizer::fillSolid() {
     }
     const int64_t x = int64_t(crossings_[i].column / uint64_t(gridSize_)), y = int64_t(crossings_[i].column % uint64_t(gridSize_));
     for (; i < end; i += 2) {
-      const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), 0.0, double(gridSize_)));
-      const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), 0.0, double(gridSize_)));
+      const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), double(window_.lo[2]), double(window_.hi[2] + 1)));
+      const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), double(window_.lo[2]), double(window_.hi[2] + 1)));
       for (int64_t z = from; z < to; ++z) bricks_.set(x, y, z);
     }
   }
   crossings_.clear();
   crossings_.shrink_to_fit();
+}
+
+void Voxelizer::setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi) {
+  for (int a = 0; a < 3; ++a) {
+    if (lo[a] < 0 || hi[a] >= gridSize_ || lo[a] > hi[a]) throw Error(ErrorKind::Internal, "voxelizer window outside the grid");
+    window_.lo[a] = lo[a], window_.hi[a] = hi[a];
+  }
 }
 
 VoxelSet Voxelizer::finish() {

@@ -50,9 +50,21 @@ struct VoxelizeStats {
   uint64_t openRays = 0;        // solid fill: rays skipped for an odd number of crossings
 };
 
+// A box of cells, bounds inclusive.
+struct CellRange {
+  int64_t lo[3], hi[3];
+  bool empty() const { return lo[0] > hi[0] || lo[1] > hi[1] || lo[2] > hi[2]; }
+};
+
 class Voxelizer {
  public:
   Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill = Fill::Surface);
+
+  // Sets only the voxels inside [lo, hi] (inclusive, in grid cells): a tile
+  // of the grid. Every voxel is decided as without the window, so the tiles'
+  // voxels together are exactly the whole grid's. Solid fill takes the
+  // crossings of the window's rays at every height.
+  void setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi);
 
   // Triangles in world coordinates.
   void add(std::span<const Triangle> triangles);
@@ -78,6 +90,7 @@ class Voxelizer {
   int64_t gridSize_;
   VoxelMode mode_;
   Fill fill_;
+  CellRange window_;
   BrickMap bricks_;
   struct Crossing {
     uint64_t column;  // x * gridSize + y

@@ -14,14 +14,19 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
 )
-target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::formats GTest::gtest_main)
+target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
+target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME resume_after_kill
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_subdirectory(fuzz)

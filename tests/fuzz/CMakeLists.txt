@@ -102,7 +102,7 @@ add_custom_command(
   COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
           -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
           -I${PROJECT_SOURCE_DIR} -DSVODAG_NO_DRACO
-          ${mesh_fuzz_sources} -o ${mesh_fuzz_binary}
+          ${mesh_fuzz_sources} ${XXHASH_LIBRARY} -o ${mesh_fuzz_binary}
   DEPENDS ${mesh_fuzz_sources} ${mesh_fuzz_headers}
   COMMENT "Building the mesh reader fuzzer with ${SVODAG_CLANGXX}"
   VERBATIM)

@@ -1,0 +1,260 @@
+#include "pipeline/merge.h"
+
+#include <algorithm>
+#include <bit>
+#include <numeric>
+#include <queue>
+
+#include "core/error.h"
+#include "formats/file_io.h"
+
+namespace svodag {
+
+namespace {
+
+// A merged level, written front to back through a buffer.
+class LevelWriter {
+ public:
+  explicit LevelWriter(const std::string& path) : out_(path) { buffer_.reserve(kBuffer); }
+  template <class T>
+  void put(const T* items, size_t count) {
+    const auto* bytes = reinterpret_cast<const uint8_t*>(items);
+    buffer_.insert(buffer_.end(), bytes, bytes + count * sizeof(T));
+    if (buffer_.size() >= kBuffer) flush();
+  }
+  void commit() {
+    flush();
+    out_.commit();
+  }
+
+ private:
+  static constexpr size_t kBuffer = size_t{1} << 20;
+  void flush() {
+    out_.write(buffer_.data(), buffer_.size());
+    buffer_.clear();
+  }
+  AtomicFileWriter out_;
+  std::vector<uint8_t> buffer_;
+};
+
+// Word offset -> node ordinal in an interior level: one bit per word where a
+// node starts, and the count of starts before each 64-word block.
+class NodeStarts {
+ public:
+  NodeStarts() = default;
+  explicit NodeStarts(std::span<const uint32_t> words) {
+    bits_.assign(words.size() / 64 + 1, 0);
+    for (size_t w = 0; w < words.size(); w += 1 + size_t(std::popcount(childMaskOf(words[w])))) bits_[w / 64] |= uint64_t{1} << (w % 64);
+    before_.resize(bits_.size());
+    uint32_t count = 0;
+    for (size_t b = 0; b < bits_.size(); ++b) before_[b] = count, count += uint32_t(std::popcount(bits_[b]));
+  }
+  uint32_t ordinal(uint32_t offset) const {
+    return before_[offset / 64] + uint32_t(std::popcount(bits_[offset / 64] & ((uint64_t{1} << (offset % 64)) - 1)));
+  }
+
+ private:
+  std::vector<uint64_t> bits_;
+  std::vector<uint32_t> before_;
+};
+
+// What the merge keeps of one tile while it works up through the levels.
+struct TileState {
+  SvdagFile file;
+  std::vector<uint32_t> childMap;  // node ordinal in the level below -> merged reference
+  NodeStarts childStarts;          // for an interior level below
+  size_t released = 0;             // bytes of the current level given back to the kernel
+};
+
+// Gives back what a cursor has read of its level, a megabyte at a time, so
+// the resident memory of the merge does not grow with the tiles' sizes.
+void releaseBehind(std::span<const uint8_t> level, size_t consumed, size_t& released) {
+  constexpr size_t kStep = size_t{1} << 20;
+  if (consumed < released + kStep) return;
+  dropPages(level.data() + released, consumed - released);
+  released = consumed;
+}
+
+template <class T>
+std::span<const uint8_t> bytesOf(std::span<const T> items) {
+  return {reinterpret_cast<const uint8_t*>(items.data()), items.size_bytes()};
+}
+
+uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
+  using Head = std::pair<uint64_t, uint32_t>;  // mask, tile
+  std::priority_queue<Head, std::vector<Head>, std::greater<Head>> heap;
+  std::vector<size_t> pos(tiles.size(), 0);
+  for (uint32_t t = 0; t < tiles.size(); ++t) {
+    const auto leaves = tiles[t].file.contents().dag.leaves;
+    tiles[t].childMap.clear();
+    tiles[t].childMap.reserve(leaves.size());
+    tiles[t].released = 0;
+    heap.push({leaves[0], t});
+  }
+  LevelWriter out(path);
+  uint64_t count = 0, last = 0;
+  while (!heap.empty()) {
+    const auto [mask, t] = heap.top();
+    heap.pop();
+    if (count == 0 || mask != last) {
+      if (count == UINT32_MAX) throw Error(ErrorKind::Usage, "the leaf level exceeds 2^32 nodes");
+      out.put(&mask, 1);
+      last = mask, ++count;
+    }
+    tiles[t].childMap.push_back(uint32_t(count - 1));
+    const auto leaves = tiles[t].file.contents().dag.leaves;
+    if (++pos[t] < leaves.size()) heap.push({leaves[pos[t]], t});
+    releaseBehind(bytesOf(leaves), pos[t] * 8, tiles[t].released);
+  }
+  out.commit();
+  return count;
+}
+
+// One interior level of the tiles (tile-local level l), merged.
+uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, const std::string& path) {
+  struct Cursor {
+    std::span<const uint32_t> words;
+    size_t pos = 0;
+    uint32_t node[9];
+    int length = 0;
+  };
+  std::vector<Cursor> cursors(tiles.size());
+  auto load = [&](uint32_t t) {
+    Cursor& c = cursors[t];
+    const uint32_t header = c.words[c.pos];
+    const int children = std::popcount(childMaskOf(header));
+    c.node[0] = header;
+    for (int k = 0; k < children; ++k) {
+      const uint32_t ref = c.words[c.pos + 1 + size_t(k)];
+      c.node[1 + k] = tiles[t].childMap[childIsLeaf ? ref : tiles[t].childStarts.ordinal(ref)];
+    }
+    c.length = 1 + children;
+  };
+  auto greater = [&](uint32_t a, uint32_t b) {
+    const Cursor &ca = cursors[a], &cb = cursors[b];
+    return std::lexicographical_compare(cb.node, cb.node + cb.length, ca.node, ca.node + ca.length);
+  };
+  std::priority_queue<uint32_t, std::vector<uint32_t>, decltype(greater)> heap(greater);
+  std::vector<std::vector<uint32_t>> maps(tiles.size());
+  for (uint32_t t = 0; t < tiles.size(); ++t) {
+    cursors[t].words = tiles[t].file.contents().dag.interior[size_t(l)];
+    tiles[t].released = 0;
+    load(t);
+    heap.push(t);
+  }
+  LevelWriter out(path);
+  uint64_t count = 0, words = 0;
+  uint32_t last[9];
+  int lastLength = 0;
+  uint32_t lastOffset = 0;
+  while (!heap.empty()) {
+    const uint32_t t = heap.top();
+    heap.pop();
+    Cursor& c = cursors[t];
+    if (count == 0 || !std::equal(c.node, c.node + c.length, last, last + lastLength)) {
+      if (words + uint64_t(c.length) > UINT32_MAX) throw Error(ErrorKind::Usage, "a DAG level exceeds 2^32 words");
+      out.put(c.node, size_t(c.length));
+      lastOffset = uint32_t(words);
+      words += uint64_t(c.length);
+      std::copy(c.node, c.node + c.length, last);
+      lastLength = c.length;
+      ++count;
+    }
+    maps[t].push_back(lastOffset);
+    c.pos += size_t(c.length);
+    if (c.pos < c.words.size()) {
+      load(t);
+      heap.push(t);
+    }
+    releaseBehind(bytesOf(c.words), c.pos * 4, tiles[t].released);
+  }
+  out.commit();
+  for (uint32_t t = 0; t < tiles.size(); ++t) {
+    tiles[t].childStarts = NodeStarts(cursors[t].words);
+    tiles[t].childMap = std::move(maps[t]);
+  }
+  return count;
+}
+
+// The levels above the tiles, in memory: at most one node per tile per level.
+void buildTopLevels(const TileGrid& grid, std::vector<std::pair<uint64_t, uint32_t>> entries, MergedDag& out) {
+  for (int g = grid.tileLevels() - 1; g >= 0; --g) {
+    // Group the entries (key, reference) by parent: one node per parent.
+    std::vector<std::vector<uint32_t>> nodes;
+    std::vector<uint64_t> parents;
+    for (const auto& [key, ref] : entries) {
+      if (parents.empty() || parents.back() != key >> 3) parents.push_back(key >> 3), nodes.push_back({0});
+      nodes.back()[0] |= 1u << (key & 7);
+      nodes.back().push_back(ref);
+    }
+    std::vector<uint32_t> order(nodes.size());
+    std::iota(order.begin(), order.end(), 0u);
+    std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return nodes[a] < nodes[b]; });
+    std::vector<uint32_t>& words = out.topLevels[size_t(g)];
+    std::vector<uint32_t> offsetOf(nodes.size());
+    uint64_t count = 0;
+    for (size_t r = 0; r < order.size(); ++r) {
+      const auto& node = nodes[order[r]];
+      if (r == 0 || node != nodes[order[r - 1]]) {
+        offsetOf[order[r]] = uint32_t(words.size());
+        words.insert(words.end(), node.begin(), node.end());
+        ++count;
+      } else {
+        offsetOf[order[r]] = offsetOf[order[r - 1]];
+      }
+    }
+    out.nodesPerLevel[size_t(g)] = count;
+    entries.clear();
+    for (size_t i = 0; i < nodes.size(); ++i) entries.push_back({parents[i], offsetOf[i]});
+  }
+}
+
+}  // namespace
+
+std::vector<LevelSource> MergedDag::levels() const {
+  std::vector<LevelSource> out;
+  for (size_t g = 0; g < topLevels.size(); ++g) out.push_back({bytesOf(std::span<const uint32_t>(topLevels[g])), {}, nodesPerLevel[g]});
+  for (size_t i = 0; i < levelFiles.size(); ++i) out.push_back({{}, levelFiles[i], nodesPerLevel[topLevels.size() + i]});
+  return out;
+}
+
+MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles,
+                        const std::function<std::string(int)>& levelPath, const std::function<void(int)>& onLevel) {
+  if (tiles.empty()) throw Error(ErrorKind::Internal, "merge: no tiles");
+  std::vector<TileState> states;
+  states.reserve(tiles.size());
+  for (size_t i = 0; i < tiles.size(); ++i) {
+    if (i > 0 && tiles[i].tile <= tiles[i - 1].tile) throw Error(ErrorKind::Internal, "merge: tiles out of order");
+    SvdagFile file = SvdagFile::open(tiles[i].path);  // validates every byte
+    if (file.contents().dag.depth != grid.tileDepth)
+      throw Error(ErrorKind::Format, tiles[i].path + ": tile of depth " + std::to_string(file.contents().dag.depth) +
+                                         ", the build's tiles have depth " + std::to_string(grid.tileDepth));
+    file.releasePages();
+    states.push_back({std::move(file), {}, {}, 0});
+  }
+  const int leafLevel = grid.depth - 2;
+  MergedDag out;
+  out.topLevels.resize(size_t(grid.tileLevels()));
+  out.nodesPerLevel.resize(size_t(grid.depth - 1));
+  out.levelFiles.resize(size_t(grid.tileDepth - 1));
+  // Tile-local level l is global level l + tileLevels.
+  const int tileLeaf = grid.tileDepth - 2;
+  out.levelFiles[size_t(tileLeaf)] = levelPath(leafLevel);
+  out.nodesPerLevel[size_t(leafLevel)] = mergeLeaves(states, out.levelFiles[size_t(tileLeaf)]);
+  onLevel(leafLevel);
+  for (int l = tileLeaf - 1; l >= 0; --l) {
+    const int g = l + grid.tileLevels();
+    out.levelFiles[size_t(l)] = levelPath(g);
+    out.nodesPerLevel[size_t(g)] = mergeInterior(states, l, l + 1 == tileLeaf, out.levelFiles[size_t(l)]);
+    for (TileState& s : states) s.file.releasePages();
+    onLevel(g);
+  }
+  // Every tile's root is the first (only) node of its level 0.
+  std::vector<std::pair<uint64_t, uint32_t>> roots;
+  for (size_t i = 0; i < tiles.size(); ++i) roots.push_back({tiles[i].tile, states[i].childMap.at(0)});
+  states.clear();
+  buildTopLevels(grid, std::move(roots), out);
+  return out;
+}
+
+}  // namespace svodag

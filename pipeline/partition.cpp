@@ -1,0 +1,211 @@
+#include "pipeline/partition.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <xxhash.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+
+#include "core/error.h"
+#include "formats/file_io.h"
+
+namespace svodag {
+
+namespace {
+
+constexpr char kIndexMagic[8] = {'S', 'V', 'D', 'B', 'I', 'N', 'S', '1'};
+constexpr size_t kRecordBytes = sizeof(Triangle);
+// A reader holds one extent at a time: at most 18 MiB.
+constexpr size_t kMaxExtentTriangles = size_t{1} << 18;
+static_assert(sizeof(Triangle) == 72, "bins hold triangles as 9 doubles");
+
+// The cells a triangle may set in any mode, one cell wider than needed on
+// each side (a triangle in a bin too many costs a little time, never a voxel).
+bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gridSize, int64_t lo[3], int64_t hi[3]) {
+  for (int a = 0; a < 3; ++a) {
+    double mn = INFINITY, mx = -INFINITY;
+    for (const Point3& p : t.v) {
+      // The same division as the voxelizer's, so the same rounding.
+      const double u = (p[a] - transform.origin[a]) / transform.voxelSize;
+      mn = std::min(mn, u), mx = std::max(mx, u);
+    }
+    if (!(mx >= -1) || !(mn <= double(gridSize) + 1)) return false;  // outside the grid, or NaN
+    mn = std::clamp(mn, -4.0, double(gridSize) + 4), mx = std::clamp(mx, -4.0, double(gridSize) + 4);
+    lo[a] = std::clamp<int64_t>(int64_t(std::floor(mn)) - 2, 0, gridSize - 1);
+    hi[a] = std::clamp<int64_t>(int64_t(std::floor(mx)) + 2, 0, gridSize - 1);
+  }
+  return true;
+}
+
+}  // namespace
+
+TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
+                                         std::string binsPath, std::string indexPath, uint64_t bufferBytes)
+    : grid_(grid), transform_(transform), by_(by), indexPath_(std::move(indexPath)),
+      bufferRecords_(std::max<size_t>(1024, bufferBytes / sizeof(Record))),
+      bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {
+  buffer_.reserve(bufferRecords_);
+}
+
+TrianglePartitioner::~TrianglePartitioner() = default;
+
+void TrianglePartitioner::add(std::span<const Triangle> triangles) {
+  const int64_t gridSize = int64_t{1} << grid_.depth;
+  const int k = grid_.tileDepth;
+  int64_t lo[3], hi[3];
+  for (const Triangle& t : triangles) {
+    ++summary_.triangles;
+    if (!cellRangeOf(t, transform_, gridSize, lo, hi)) continue;
+    for (int a = 0; a < 3; ++a) lo[a] >>= k, hi[a] >>= k;
+    if (by_ == BinBy::Column) lo[2] = hi[2] = 0;
+    for (int64_t tx = lo[0]; tx <= hi[0]; ++tx)
+      for (int64_t ty = lo[1]; ty <= hi[1]; ++ty)
+        for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
+          const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
+                                                    : grid_.tileIndex(tx, ty, tz);
+          buffer_.push_back({bin, t});
+          if (buffer_.size() >= bufferRecords_) flush();
+        }
+  }
+}
+
+// One run: the buffer sorted by bin, each bin's triangles one extent.
+void TrianglePartitioner::flush() {
+  if (buffer_.empty()) return;
+  std::stable_sort(buffer_.begin(), buffer_.end(), [](const Record& a, const Record& b) { return a.bin < b.bin; });
+  std::vector<Triangle> out;
+  out.reserve(std::min<size_t>(buffer_.size(), 1 << 14));
+  for (size_t i = 0; i < buffer_.size();) {
+    size_t end = i;
+    while (end < buffer_.size() && buffer_[end].bin == buffer_[i].bin && end - i < kMaxExtentTriangles) ++end;
+    const uint64_t offset = bins_->written();
+    XXH3_state_t* state = XXH3_createState();
+    XXH3_64bits_reset(state);
+    for (size_t j = i; j < end;) {
+      out.clear();
+      for (; j < end && out.size() < out.capacity(); ++j) out.push_back(buffer_[j].triangle);
+      XXH3_64bits_update(state, out.data(), out.size() * kRecordBytes);
+      bins_->write(out.data(), out.size() * kRecordBytes);
+    }
+    extents_.insert(extents_.end(), {buffer_[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
+    XXH3_freeState(state);
+    summary_.records += end - i;
+    i = end;
+  }
+  buffer_.clear();
+}
+
+PartitionSummary TrianglePartitioner::finish() {
+  flush();
+  summary_.binBytes = bins_->written();
+  bins_->commit();
+  // Index: magic, extent count, the extents, then XXH3-64 of all before it.
+  std::vector<uint64_t> bins;
+  for (size_t i = 0; i < extents_.size(); i += 4) bins.push_back(extents_[i]);
+  std::sort(bins.begin(), bins.end());
+  summary_.bins = uint64_t(std::unique(bins.begin(), bins.end()) - bins.begin());
+  std::vector<uint8_t> index(sizeof kIndexMagic + 8 + extents_.size() * 8);
+  const uint64_t count = extents_.size() / 4;
+  std::memcpy(index.data(), kIndexMagic, sizeof kIndexMagic);
+  std::memcpy(index.data() + 8, &count, 8);
+  std::memcpy(index.data() + 16, extents_.data(), extents_.size() * 8);
+  summary_.indexChecksum = XXH3_64bits(index.data(), index.size());
+  AtomicFileWriter out(indexPath_);
+  out.write(index.data(), index.size());
+  out.write(&summary_.indexChecksum, 8);
+  out.commit();
+  return summary_;
+}
+
+TriangleBins::TriangleBins(const std::string& binsPath, const std::string& indexPath) : binsPath_(binsPath) {
+  const int indexFd = ::open(indexPath.c_str(), O_RDONLY | O_CLOEXEC);
+  if (indexFd < 0) throwIoError(indexPath, "cannot open", errno);
+  std::vector<uint8_t> index;
+  uint8_t chunk[1 << 16];
+  for (;;) {
+    const ssize_t n = ::read(indexFd, chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      ::close(indexFd);
+      throwIoError(indexPath, "read failed", err);
+    }
+    if (n == 0) break;
+    index.insert(index.end(), chunk, chunk + n);
+  }
+  ::close(indexFd);
+  auto corrupt = [&](const std::string& fault) { throw Error(ErrorKind::Format, indexPath + ": " + fault); };
+  if (index.size() < 24 || std::memcmp(index.data(), kIndexMagic, 8) != 0) corrupt("not a triangle bin index");
+  uint64_t count = 0, stored = 0;
+  std::memcpy(&count, index.data() + 8, 8);
+  if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32) corrupt("truncated or overlong index");
+  std::memcpy(&stored, index.data() + index.size() - 8, 8);
+  if (XXH3_64bits(index.data(), index.size() - 8) != stored) corrupt("checksum mismatch");
+
+  fd_ = ::open(binsPath.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd_ < 0) throwIoError(binsPath, "cannot open", errno);
+  struct stat st{};
+  if (::fstat(fd_, &st) != 0) throwIoError(binsPath, "cannot stat", errno);
+  const uint64_t fileBytes = uint64_t(st.st_size);
+  struct Entry {
+    uint64_t bin;
+    Extent extent;
+  };
+  std::vector<Entry> entries(count);
+  for (uint64_t i = 0; i < count; ++i) {
+    uint64_t w[4];
+    std::memcpy(w, index.data() + 16 + i * 32, 32);
+    if (w[2] == 0 || w[2] > fileBytes / kRecordBytes || w[1] > fileBytes - w[2] * kRecordBytes)
+      corrupt("extent " + std::to_string(i) + " lies outside " + binsPath);
+    entries[i] = {w[0], {w[1], w[2], w[3]}};
+  }
+  std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.bin < b.bin; });
+  for (const Entry& e : entries) {
+    if (binIds_.empty() || binIds_.back() != e.bin) binIds_.push_back(e.bin), extents_.emplace_back();
+    extents_.back().push_back(e.extent);
+  }
+}
+
+TriangleBins::~TriangleBins() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+std::vector<uint64_t> TriangleBins::bins() const { return binIds_; }
+
+uint64_t TriangleBins::triangles(uint64_t bin) const {
+  const auto it = std::lower_bound(binIds_.begin(), binIds_.end(), bin);
+  if (it == binIds_.end() || *it != bin) return 0;
+  uint64_t n = 0;
+  for (const Extent& e : extents_[size_t(it - binIds_.begin())]) n += e.triangles;
+  return n;
+}
+
+void TriangleBins::read(uint64_t bin, const std::function<void(std::span<const Triangle>)>& use) const {
+  const auto it = std::lower_bound(binIds_.begin(), binIds_.end(), bin);
+  if (it == binIds_.end() || *it != bin) return;
+  // A whole extent is read and checked before any of it is used: a torn or
+  // corrupt bin must not reach the voxels. Extents are at most one run.
+  std::vector<Triangle> batch;
+  for (const Extent& e : extents_[size_t(it - binIds_.begin())]) {
+    batch.resize(e.triangles);
+    auto* bytes = reinterpret_cast<char*>(batch.data());
+    const size_t total = e.triangles * kRecordBytes;
+    for (size_t done = 0; done < total;) {
+      const ssize_t n = ::pread(fd_, bytes + done, total - done, off_t(e.offset + done));
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) throwIoError(binsPath_, "read failed at byte " + std::to_string(e.offset + done), errno);
+      if (n == 0) throw Error(ErrorKind::Format, binsPath_ + ": truncated at byte " + std::to_string(e.offset + done));
+      done += size_t(n);
+    }
+    if (XXH3_64bits(bytes, total) != e.checksum)
+      throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." + std::to_string(e.offset + total) +
+                                         " (bin " + std::to_string(bin) + "): checksum mismatch");
+    use(batch);
+  }
+}
+
+}  // namespace svodag

@@ -1,0 +1,91 @@
+#pragma once
+// Stage 2 of the build: triangles streamed into bins on disk, one bin per
+// tile (or per column of tiles for solid fill), in bounded memory. A
+// triangle goes to every bin whose tile its cell range (widened by one cell)
+// meets, so each tile sees every triangle that can set one of its voxels.
+//
+// On disk: one file of raw triangles (9 doubles each, world coordinates, as
+// read), written in runs as the buffer fills, and an index of extents
+// (bin, offset, count, XXH3-64 of the extent) with a checksum of its own.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/world.h"
+#include "formats/mesh/triangle_stream.h"
+#include "pipeline/tiling.h"
+
+namespace svodag {
+
+enum class BinBy { Tile, Column };
+
+struct PartitionSummary {
+  uint64_t triangles = 0;   // triangles added
+  uint64_t records = 0;     // triangles written (a triangle is written once per bin it meets)
+  uint64_t bins = 0;        // bins that hold a triangle
+  uint64_t binBytes = 0;
+  uint64_t indexChecksum = 0;
+};
+
+class AtomicFileWriter;
+
+class TrianglePartitioner {
+ public:
+  TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by, std::string binsPath,
+                      std::string indexPath, uint64_t bufferBytes);
+  ~TrianglePartitioner();
+
+  void add(std::span<const Triangle> triangles);
+  // Writes the last run and the index; both files appear only now.
+  PartitionSummary finish();
+
+ private:
+  struct Record {
+    uint64_t bin;
+    Triangle triangle;
+  };
+  void flush();
+
+  TileGrid grid_;
+  WorldTransform transform_;
+  BinBy by_;
+  std::string indexPath_;
+  size_t bufferRecords_;
+  std::vector<Record> buffer_;
+  std::vector<uint64_t> extents_;  // bin, offset, count, checksum: four words each
+  std::unique_ptr<AtomicFileWriter> bins_;
+  PartitionSummary summary_;
+};
+
+// The bins of a finished partition, read by the tile builds (thread-safe).
+class TriangleBins {
+ public:
+  // Validates the index (its checksum, and extents that fit in the bins file).
+  TriangleBins(const std::string& binsPath, const std::string& indexPath);
+  ~TriangleBins();
+  TriangleBins(const TriangleBins&) = delete;
+  TriangleBins& operator=(const TriangleBins&) = delete;
+
+  // Bins that hold a triangle, ascending.
+  std::vector<uint64_t> bins() const;
+  uint64_t triangles(uint64_t bin) const;
+
+  // Calls `use` with the bin's triangles in batches; verifies each extent's
+  // checksum before it is used, and throws Error(Format) naming the file and
+  // the byte offset when one does not match.
+  void read(uint64_t bin, const std::function<void(std::span<const Triangle>)>& use) const;
+
+ private:
+  struct Extent {
+    uint64_t offset, triangles, checksum;
+  };
+  std::string binsPath_;
+  int fd_ = -1;
+  std::vector<uint64_t> binIds_;              // ascending
+  std::vector<std::vector<Extent>> extents_;  // per entry of binIds_
+};
+
+}  // namespace svodag

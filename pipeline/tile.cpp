@@ -1,0 +1,51 @@
+#include "pipeline/tile.h"
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/svo.h"
+#include "formats/file_io.h"
+#include "formats/svdag.h"
+#include "pipeline/reduce.h"
+
+namespace svodag {
+
+TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
+                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path) {
+  Voxelizer voxelizer(transform, grid.depth, mode, fill);
+  const auto first = grid.firstCell(tile);
+  voxelizer.setWindow(first, grid.lastCell(tile));
+  bins.read(bin, [&](std::span<const Triangle> triangles) { voxelizer.add(triangles); });
+  VoxelSet voxels = voxelizer.finish();
+  TileOutcome outcome;
+  outcome.voxelize = voxelizer.stats();
+  if (voxels.bricks.empty()) return outcome;
+
+  // Global brick keys are the tile's index followed by the key inside it.
+  const int localBits = 3 * (grid.tileDepth - kBrickLog2);
+  const uint64_t localMask = (uint64_t{1} << localBits) - 1;
+  for (Brick& b : voxels.bricks) b.key &= localMask;
+  voxels.depth = grid.tileDepth;
+  outcome.voxels = voxels.voxelCount();
+  outcome.bricks = voxels.bricks.size();
+
+  Dag dag;
+  {
+    const Svo svo = buildSvo(voxels);
+    voxels = {};
+    for (const auto& level : svo.interior) outcome.svoNodes += level.size();
+    outcome.svoNodes += svo.leaves.size();
+    dag = reduceToDag(svo);
+  }
+  for (uint64_t n : dagNodesPerLevel(dag.view())) outcome.dagNodes += n;
+  WorldTransform tileTransform = transform;
+  for (int a = 0; a < 3; ++a) tileTransform.origin[a] = transform.origin[a] + double(first[a]) * transform.voxelSize;
+  const nlohmann::json meta = {{"tool", "svodag"}, {"tool_version", SVODAG_VERSION}, {"tile", tile},
+                               {"grid_depth", grid.depth}, {"tile_depth", grid.tileDepth}};
+  writeSvdag(path, dag.view(), tileTransform, meta.dump());
+  outcome.fileBytes = std::filesystem::file_size(path);
+  outcome.fileChecksum = fileChecksum(path);
+  return outcome;
+}
+
+}  // namespace svodag

@@ -1,0 +1,30 @@
+#pragma once
+// Stage 3 of the build: one tile from its bin to its minimal DAG on disk.
+// The voxelizer runs over the whole grid's coordinates with the tile as its
+// window, so each voxel is decided exactly as in a build without tiles; the
+// tile's voxels are then keyed inside the tile and reduced to a DAG of depth
+// tileDepth, written as a .svdag file (checksummed, atomic).
+#include <cstdint>
+#include <string>
+
+#include "core/world.h"
+#include "pipeline/partition.h"
+#include "pipeline/tiling.h"
+#include "pipeline/voxelize.h"
+
+namespace svodag {
+
+struct TileOutcome {
+  uint64_t voxels = 0;  // 0: the tile is empty and no file was written
+  uint64_t bricks = 0;
+  uint64_t svoNodes = 0;
+  uint64_t dagNodes = 0;
+  uint64_t fileBytes = 0;
+  uint64_t fileChecksum = 0;  // XXH3-64 of the tile's file
+  VoxelizeStats voxelize;
+};
+
+TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
+                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path);
+
+}  // namespace svodag

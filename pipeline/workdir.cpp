@@ -1,0 +1,168 @@
+#include "pipeline/workdir.h"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+#include <xxhash.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "formats/file_io.h"
+
+namespace svodag {
+
+namespace fs = std::filesystem;
+
+WorkDir::WorkDir(std::string root) : root_(std::move(root)) {
+  for (const char* sub : {"", "/bins", "/tiles", "/levels"}) {
+    std::error_code error;
+    fs::create_directories(root_ + sub, error);
+    if (error) throw Error(ErrorKind::Io, root_ + sub + ": cannot create the work directory: " + error.message());
+  }
+  const std::string lock = root_ + "/lock";
+  lockFd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lockFd_ < 0) throwIoError(lock, "cannot create", errno);
+  if (::flock(lockFd_, LOCK_EX | LOCK_NB) != 0) {
+    ::close(lockFd_);
+    lockFd_ = -1;
+    throw Error(ErrorKind::Usage, root_ + ": another build is using this work directory");
+  }
+}
+
+WorkDir::~WorkDir() {
+  if (lockFd_ >= 0) ::close(lockFd_);  // releases the lock
+}
+
+std::string WorkDir::tile(uint64_t index) const { return root_ + "/tiles/" + hex64(index) + ".svdag"; }
+
+std::string WorkDir::level(int globalLevel) const {
+  char name[32];
+  std::snprintf(name, sizeof name, "/levels/level-%02d.bin", globalLevel);
+  return root_ + name;
+}
+
+void WorkDir::removeArtifacts() const {
+  for (const char* sub : {"/bins", "/tiles", "/levels"}) {
+    std::error_code error;
+    fs::remove_all(root_ + sub, error);
+    if (error) throw Error(ErrorKind::Io, root_ + sub + ": cannot remove: " + error.message());
+    fs::create_directories(root_ + sub, error);
+  }
+}
+
+std::string hex64(uint64_t value) {
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(value));
+  return text;
+}
+
+uint64_t parseHex64(const std::string& text, const std::string& what) {
+  if (text.empty() || text.size() > 16 || text.find_first_not_of("0123456789abcdef") != std::string::npos)
+    throw Error(ErrorKind::Format, what + ": expected 16 hex digits, found '" + text + "'");
+  return std::stoull(text, nullptr, 16);
+}
+
+std::string exactDouble(double value) {
+  char text[40];
+  std::snprintf(text, sizeof text, "%a", value);
+  return text;
+}
+
+double parseExactDouble(const std::string& text, const std::string& what) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0') throw Error(ErrorKind::Format, what + ": expected a number, found '" + text + "'");
+  return v;
+}
+
+namespace {
+
+std::string lineChecksum(const std::string& text) { return hex64(XXH3_64bits(text.data(), text.size())); }
+
+}  // namespace
+
+Journal::Journal(std::string path) : path_(std::move(path)) {
+  std::ifstream in(path_, std::ios::binary);
+  std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  size_t good = 0;  // bytes of whole, checked lines
+  for (size_t begin = 0; begin < content.size();) {
+    const size_t end = content.find('\n', begin);
+    if (end == std::string::npos) break;  // torn last line
+    const std::string line = content.substr(begin, end - begin);
+    const size_t space = line.rfind(' ');
+    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) break;
+    std::vector<std::string> fields;
+    std::istringstream words(line.substr(0, space));
+    for (std::string w; words >> w;) fields.push_back(w);
+    entries_.push_back(std::move(fields));
+    begin = good = end + 1;
+  }
+  if (good != content.size()) {
+    // Cut the torn tail so that appends follow the last good line.
+    std::error_code error;
+    fs::resize_file(path_, good, error);
+    if (error && fs::exists(path_)) throw Error(ErrorKind::Io, path_ + ": cannot repair the journal: " + error.message());
+  }
+}
+
+void Journal::append(const std::vector<std::string>& fields) {
+  std::string text;
+  for (const std::string& f : fields) text += (text.empty() ? "" : " ") + f;
+  const std::string line = text + " " + lineChecksum(text) + "\n";
+  std::lock_guard guard(lock_);
+  // One write() of the whole line with O_APPEND: lines never interleave.
+  const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd < 0) throwIoError(path_, "cannot open the journal", errno);
+  const ssize_t n = ::write(fd, line.data(), line.size());
+  const int err = errno;
+  ::close(fd);
+  if (n != ssize_t(line.size())) throwIoError(path_, "cannot append to the journal", n < 0 ? err : ENOSPC);
+  entries_.push_back(fields);
+}
+
+void Journal::clear() {
+  std::lock_guard guard(lock_);
+  std::error_code error;
+  fs::remove(path_, error);
+  if (error) throw Error(ErrorKind::Io, path_ + ": cannot remove: " + error.message());
+  entries_.clear();
+}
+
+namespace {
+
+void diff(const nlohmann::json& before, const nlohmann::json& now, const std::string& where, std::string& out) {
+  if (before.is_object() && now.is_object()) {
+    for (auto it = before.begin(); it != before.end(); ++it) {
+      const std::string key = where.empty() ? it.key() : where + "." + it.key();
+      if (!now.contains(it.key())) out += key + ": " + it.value().dump() + " before, absent now\n";
+      else diff(it.value(), now[it.key()], key, out);
+    }
+    for (auto it = now.begin(); it != now.end(); ++it)
+      if (!before.contains(it.key())) out += (where.empty() ? it.key() : where + "." + it.key()) + ": absent before, " + it.value().dump() + " now\n";
+    return;
+  }
+  if (before.is_array() && now.is_array() && before.size() == now.size()) {
+    for (size_t i = 0; i < before.size(); ++i) diff(before[i], now[i], where + "[" + std::to_string(i) + "]", out);
+    return;
+  }
+  if (before != now) out += where + ": " + before.dump() + " before, " + now.dump() + " now\n";
+}
+
+}  // namespace
+
+std::string manifestDifferences(const std::string& before, const std::string& now) {
+  const auto b = nlohmann::json::parse(before, nullptr, false);
+  const auto n = nlohmann::json::parse(now, nullptr, false);
+  if (b.is_discarded()) return "the manifest is not valid JSON\n";
+  std::string out;
+  diff(b, n, "", out);
+  return out;
+}
+
+}  // namespace svodag

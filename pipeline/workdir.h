@@ -1,0 +1,68 @@
+#pragma once
+// The work directory of one build: what it is (the manifest), what is done
+// (the journal), and the artifacts in between (triangle bins, tile DAGs,
+// merged levels). Every artifact is written to a temporary name, flushed and
+// renamed before the journal names it, so an entry in the journal means a
+// whole file on disk; a rerun checks each file against its journal checksum.
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace svodag {
+
+class WorkDir {
+ public:
+  // Creates the directory and its folders, and locks it: a second build in
+  // the same directory at the same time is refused (Error Usage).
+  explicit WorkDir(std::string root);
+  ~WorkDir();
+  WorkDir(const WorkDir&) = delete;
+  WorkDir& operator=(const WorkDir&) = delete;
+
+  const std::string& root() const { return root_; }
+  std::string manifest() const { return root_ + "/manifest.json"; }
+  std::string journal() const { return root_ + "/journal"; }
+  std::string bins() const { return root_ + "/bins/triangles.bin"; }
+  std::string binIndex() const { return root_ + "/bins/index.bin"; }
+  std::string tile(uint64_t index) const;
+  std::string level(int globalLevel) const;
+
+  // Removes the bins, tiles and merged levels; the manifest and journal stay.
+  void removeArtifacts() const;
+
+ private:
+  std::string root_;
+  int lockFd_ = -1;
+};
+
+// Append-only record of finished steps, one line each: space-separated
+// fields, then the XXH3-64 of the text before it. A line that does not check
+// out (torn by a crash mid-write) ends the journal: it and anything after it
+// are ignored, and the next append starts over from there.
+class Journal {
+ public:
+  explicit Journal(std::string path);
+
+  const std::vector<std::vector<std::string>>& entries() const { return entries_; }
+  void append(const std::vector<std::string>& fields);  // thread-safe
+  void clear();
+
+ private:
+  std::string path_;
+  std::vector<std::vector<std::string>> entries_;
+  std::mutex lock_;
+};
+
+// Hex of a 64-bit value, and back (throws Error(Format) naming `what`).
+std::string hex64(uint64_t value);
+uint64_t parseHex64(const std::string& text, const std::string& what);
+// Doubles that survive the round trip exactly (hexadecimal floating point).
+std::string exactDouble(double value);
+double parseExactDouble(const std::string& text, const std::string& what);
+
+// The differences between two manifests (JSON objects), one per line such as
+// "parameters.depth: 12 before, 13 now"; empty when they are equal.
+std::string manifestDifferences(const std::string& before, const std::string& now);
+
+}  // namespace svodag
