@@ -4,3 +4,4 @@ target_link_libraries(voxelize_bench PRIVATE svodag::pipeline svodag::formats Op
 
 add_executable(accuracy_bench accuracy/accuracy_bench.cpp)
 target_link_libraries(accuracy_bench PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json)
+add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh

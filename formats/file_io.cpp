@@ -1,7 +1,6 @@
 #include "formats/file_io.h"
 
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <unistd.h>
 #include <xxhash.h>
 
@@ -46,12 +45,6 @@ uint64_t fileChecksum(const std::string& path) {
   const uint64_t sum = XXH3_64bits_digest(state);
   XXH3_freeState(state);
   return sum;
-}
-
-void dropPages(const void* begin, size_t bytes) {
-  const uintptr_t page = uintptr_t(::sysconf(_SC_PAGESIZE));
-  const uintptr_t from = (uintptr_t(begin) + page - 1) / page * page, to = (uintptr_t(begin) + bytes) / page * page;
-  if (to > from) ::madvise(reinterpret_cast<void*>(from), to - from, MADV_DONTNEED);
 }
 
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {

@@ -18,11 +18,6 @@ namespace svodag {
 // XXH3-64 of a whole file, read in 1 MiB chunks.
 uint64_t fileChecksum(const std::string& path);
 
-// Gives the resident pages of a read-only file mapping back to the kernel
-// (they are read again from the file if touched): a stage that scans large
-// mapped files keeps its resident memory at what it is using now.
-void dropPages(const void* begin, size_t bytes);
-
 // Removes the temporary files that writers killed mid-write left in
 // `directory` ("NAME.tmp-PID" whose process is gone); only names starting
 // with `prefix` when it is given. Returns how many it removed.

@@ -232,10 +232,6 @@ SvdagFile& SvdagFile::operator=(SvdagFile&& other) noexcept {
   return *this;
 }
 
-void SvdagFile::releasePages() const {
-  if (mapping_) dropPages(mapping_, mappedBytes_);
-}
-
 SvdagFile::~SvdagFile() {
   if (mapping_) ::munmap(mapping_, mappedBytes_);
 }

@@ -37,8 +37,8 @@ class SvdagFile {
 
   const SvdagContents& contents() const { return contents_; }
   const std::string& path() const { return path_; }
-  // The whole mapping's resident pages back to the kernel (see dropPages).
-  void releasePages() const;
+  // The file's bytes (the mapping): offsets of the views in contents().
+  std::span<const uint8_t> bytes() const { return {static_cast<const uint8_t*>(mapping_), mappedBytes_}; }
 
  private:
   SvdagFile() = default;

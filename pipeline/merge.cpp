@@ -1,7 +1,12 @@
 #include "pipeline/merge.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <bit>
+#include <cerrno>
+#include <cstring>
 #include <numeric>
 #include <queue>
 
@@ -42,9 +47,11 @@ class LevelWriter {
 class NodeStarts {
  public:
   NodeStarts() = default;
-  explicit NodeStarts(std::span<const uint32_t> words) {
-    bits_.assign(words.size() / 64 + 1, 0);
-    for (size_t w = 0; w < words.size(); w += 1 + size_t(std::popcount(childMaskOf(words[w])))) bits_[w / 64] |= uint64_t{1} << (w % 64);
+  // Built while a cursor walks the level: mark() every node's first word in
+  // order, then finish(). (Walking the level again would read it back in.)
+  explicit NodeStarts(size_t words) : bits_(words / 64 + 1, 0) {}
+  void mark(size_t offset) { bits_[offset / 64] |= uint64_t{1} << (offset % 64); }
+  void finish() {
     before_.resize(bits_.size());
     uint32_t count = 0;
     for (size_t b = 0; b < bits_.size(); ++b) before_[b] = count, count += uint32_t(std::popcount(bits_[b]));
@@ -58,22 +65,62 @@ class NodeStarts {
   std::vector<uint32_t> before_;
 };
 
-// What the merge keeps of one tile while it works up through the levels.
-struct TileState {
-  SvdagFile file;
-  std::vector<uint32_t> childMap;  // node ordinal in the level below -> merged reference
-  NodeStarts childStarts;          // for an interior level below
-  size_t released = 0;             // bytes of the current level given back to the kernel
+// One level of a tile's file, read front to back through a small buffer
+// with pread: the merge reads thousands of tiles at once, and memory-mapped
+// files would keep a page (or a large folio) of each resident, counted in
+// the build's memory. The file is opened for each refill, so the number of
+// open files does not grow with the number of tiles.
+class SectionReader {
+ public:
+  SectionReader() = default;
+  SectionReader(std::string path, uint64_t offset, uint64_t bytes, size_t buffer)
+      : path_(std::move(path)), offset_(offset), bytes_(bytes), capacity_(std::max<size_t>(buffer, 64)) {}
+
+  uint64_t bytes() const { return bytes_; }
+  // `count` bytes at `pos` of the section (pos + count <= bytes()).
+  const uint8_t* at(uint64_t pos, size_t count) {
+    if (pos < start_ || pos + count > start_ + buffer_.size()) refill(pos);
+    return buffer_.data() + (pos - start_);
+  }
+  void release() { buffer_ = {}; }
+
+ private:
+  void refill(uint64_t pos) {
+    const size_t want = size_t(std::min<uint64_t>(capacity_, bytes_ - pos));
+    buffer_.resize(want);
+    const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) throwIoError(path_, "cannot open", errno);
+    for (size_t done = 0; done < want;) {
+      const ssize_t n = ::pread(fd, buffer_.data() + done, want - done, off_t(offset_ + pos + done));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const int err = n < 0 ? errno : EIO;
+        ::close(fd);
+        throwIoError(path_, "read failed at byte " + std::to_string(offset_ + pos + done) + " (did the tile change after it was checked?)", err);
+      }
+      done += size_t(n);
+    }
+    ::close(fd);
+    start_ = pos;
+  }
+
+  std::string path_;
+  uint64_t offset_ = 0, bytes_ = 0;
+  size_t capacity_ = 64;
+  uint64_t start_ = 0;
+  std::vector<uint8_t> buffer_;
 };
 
-// Gives back what a cursor has read of its level, a megabyte at a time, so
-// the resident memory of the merge does not grow with the tiles' sizes.
-void releaseBehind(std::span<const uint8_t> level, size_t consumed, size_t& released) {
-  constexpr size_t kStep = size_t{1} << 20;
-  if (consumed < released + kStep) return;
-  dropPages(level.data() + released, consumed - released);
-  released = consumed;
-}
+// What the merge keeps of one tile while it works up through the levels.
+struct TileState {
+  std::string path;
+  std::vector<std::pair<uint64_t, uint64_t>> levels;  // offset and bytes of each level in the file, root first
+  std::vector<uint32_t> childMap;  // node ordinal in the level below -> merged reference
+  NodeStarts childStarts;          // for an interior level below
+};
+
+// Each tile reads through a buffer of its own: about 32 MiB for all of them.
+size_t readBuffer(size_t tiles) { return std::clamp<size_t>((size_t{32} << 20) / std::max<size_t>(1, tiles), 4096, size_t{1} << 20); }
 
 template <class T>
 std::span<const uint8_t> bytesOf(std::span<const T> items) {
@@ -83,13 +130,19 @@ std::span<const uint8_t> bytesOf(std::span<const T> items) {
 uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
   using Head = std::pair<uint64_t, uint32_t>;  // mask, tile
   std::priority_queue<Head, std::vector<Head>, std::greater<Head>> heap;
-  std::vector<size_t> pos(tiles.size(), 0);
+  std::vector<uint64_t> pos(tiles.size(), 0);
+  std::vector<SectionReader> readers(tiles.size());
+  auto leafAt = [&](uint32_t t) {
+    uint64_t mask;
+    std::memcpy(&mask, readers[t].at(pos[t] * 8, 8), 8);
+    return mask;
+  };
   for (uint32_t t = 0; t < tiles.size(); ++t) {
-    const auto leaves = tiles[t].file.contents().dag.leaves;
+    const auto [offset, bytes] = tiles[t].levels.back();
+    readers[t] = SectionReader(tiles[t].path, offset, bytes, readBuffer(tiles.size()));
     tiles[t].childMap.clear();
-    tiles[t].childMap.reserve(leaves.size());
-    tiles[t].released = 0;
-    heap.push({leaves[0], t});
+    tiles[t].childMap.reserve(bytes / 8);
+    heap.push({leafAt(t), t});
   }
   LevelWriter out(path);
   uint64_t count = 0, last = 0;
@@ -102,9 +155,8 @@ uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
       last = mask, ++count;
     }
     tiles[t].childMap.push_back(uint32_t(count - 1));
-    const auto leaves = tiles[t].file.contents().dag.leaves;
-    if (++pos[t] < leaves.size()) heap.push({leaves[pos[t]], t});
-    releaseBehind(bytesOf(leaves), pos[t] * 8, tiles[t].released);
+    if (++pos[t] * 8 < readers[t].bytes()) heap.push({leafAt(t), t});
+    else readers[t].release();
   }
   out.commit();
   return count;
@@ -113,21 +165,23 @@ uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
 // One interior level of the tiles (tile-local level l), merged.
 uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, const std::string& path) {
   struct Cursor {
-    std::span<const uint32_t> words;
-    size_t pos = 0;
+    SectionReader reader;
+    uint64_t pos = 0;  // word offset in the level
+    uint64_t words = 0;
     uint32_t node[9];
     int length = 0;
   };
   std::vector<Cursor> cursors(tiles.size());
   auto load = [&](uint32_t t) {
     Cursor& c = cursors[t];
-    const uint32_t header = c.words[c.pos];
+    uint32_t header;
+    std::memcpy(&header, c.reader.at(c.pos * 4, 4), 4);
     const int children = std::popcount(childMaskOf(header));
+    if (c.pos + 1 + uint64_t(children) > c.words) throw Error(ErrorKind::Internal, tiles[t].path + ": a node runs past its level");
+    uint32_t refs[8];
+    std::memcpy(refs, c.reader.at(c.pos * 4 + 4, size_t(children) * 4), size_t(children) * 4);
     c.node[0] = header;
-    for (int k = 0; k < children; ++k) {
-      const uint32_t ref = c.words[c.pos + 1 + size_t(k)];
-      c.node[1 + k] = tiles[t].childMap[childIsLeaf ? ref : tiles[t].childStarts.ordinal(ref)];
-    }
+    for (int k = 0; k < children; ++k) c.node[1 + k] = tiles[t].childMap[childIsLeaf ? refs[k] : tiles[t].childStarts.ordinal(refs[k])];
     c.length = 1 + children;
   };
   auto greater = [&](uint32_t a, uint32_t b) {
@@ -136,9 +190,12 @@ uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, c
   };
   std::priority_queue<uint32_t, std::vector<uint32_t>, decltype(greater)> heap(greater);
   std::vector<std::vector<uint32_t>> maps(tiles.size());
+  std::vector<NodeStarts> starts;
   for (uint32_t t = 0; t < tiles.size(); ++t) {
-    cursors[t].words = tiles[t].file.contents().dag.interior[size_t(l)];
-    tiles[t].released = 0;
+    const auto [offset, bytes] = tiles[t].levels[size_t(l)];
+    cursors[t].reader = SectionReader(tiles[t].path, offset, bytes, readBuffer(tiles.size()));
+    cursors[t].words = bytes / 4;
+    starts.emplace_back(size_t(bytes / 4));
     load(t);
     heap.push(t);
   }
@@ -161,16 +218,19 @@ uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, c
       ++count;
     }
     maps[t].push_back(lastOffset);
-    c.pos += size_t(c.length);
-    if (c.pos < c.words.size()) {
+    starts[t].mark(size_t(c.pos));
+    c.pos += uint64_t(c.length);
+    if (c.pos < c.words) {
       load(t);
       heap.push(t);
+    } else {
+      c.reader.release();
     }
-    releaseBehind(bytesOf(c.words), c.pos * 4, tiles[t].released);
   }
   out.commit();
   for (uint32_t t = 0; t < tiles.size(); ++t) {
-    tiles[t].childStarts = NodeStarts(cursors[t].words);
+    starts[t].finish();
+    tiles[t].childStarts = std::move(starts[t]);
     tiles[t].childMap = std::move(maps[t]);
   }
   return count;
@@ -225,12 +285,19 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
   states.reserve(tiles.size());
   for (size_t i = 0; i < tiles.size(); ++i) {
     if (i > 0 && tiles[i].tile <= tiles[i - 1].tile) throw Error(ErrorKind::Internal, "merge: tiles out of order");
-    SvdagFile file = SvdagFile::open(tiles[i].path);  // validates every byte
-    if (file.contents().dag.depth != grid.tileDepth)
-      throw Error(ErrorKind::Format, tiles[i].path + ": tile of depth " + std::to_string(file.contents().dag.depth) +
+    // Validated in full (one tile mapped at a time), then read with pread.
+    const SvdagFile file = SvdagFile::open(tiles[i].path);
+    const DagView& dag = file.contents().dag;
+    if (dag.depth != grid.tileDepth)
+      throw Error(ErrorKind::Format, tiles[i].path + ": tile of depth " + std::to_string(dag.depth) +
                                          ", the build's tiles have depth " + std::to_string(grid.tileDepth));
-    file.releasePages();
-    states.push_back({std::move(file), {}, {}, 0});
+    TileState state;
+    state.path = tiles[i].path;
+    const uint8_t* base = file.bytes().data();
+    for (const auto& level : dag.interior)
+      state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(level.data()) - base), level.size_bytes()});
+    state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(dag.leaves.data()) - base), dag.leaves.size_bytes()});
+    states.push_back(std::move(state));
   }
   const int leafLevel = grid.depth - 2;
   MergedDag out;
@@ -246,7 +313,6 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
     const int g = l + grid.tileLevels();
     out.levelFiles[size_t(l)] = levelPath(g);
     out.nodesPerLevel[size_t(g)] = mergeInterior(states, l, l + 1 == tileLeaf, out.levelFiles[size_t(l)]);
-    for (TileState& s : states) s.file.releasePages();
     onLevel(g);
   }
   // Every tile's root is the first (only) node of its level 0.
