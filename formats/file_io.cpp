@@ -70,7 +70,7 @@ constexpr std::string_view kDiskFull = "the disk is full; nothing was replaced";
 
 }  // namespace
 
-AtomicFileWriter::AtomicFileWriter(std::string path) : path_(std::move(path)) {
+AtomicFileWriter::AtomicFileWriter(std::string path, bool flushToDisk) : path_(std::move(path)), flushToDisk_(flushToDisk) {
   temporaryPath_ = path_ + ".tmp-" + std::to_string(::getpid());
   fd_ = ::open(temporaryPath_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throwIoError(temporaryPath_, "cannot create", errno, kDiskFull);
@@ -103,7 +103,7 @@ void AtomicFileWriter::padTo(uint64_t offset) {
 }
 
 void AtomicFileWriter::commit() {
-  if (::fsync(fd_) != 0) throwIoError(path_, "flush to disk failed", errno, kDiskFull);
+  if (flushToDisk_ && ::fsync(fd_) != 0) throwIoError(path_, "flush to disk failed", errno, kDiskFull);
   if (::close(fd_) != 0) {
     fd_ = -1;
     ::unlink(temporaryPath_.c_str());
@@ -115,6 +115,7 @@ void AtomicFileWriter::commit() {
     ::unlink(temporaryPath_.c_str());
     throwIoError(path_, "cannot rename the finished file into place", err, kDiskFull);
   }
+  if (!flushToDisk_) return;
   // The rename itself is durable only once the directory is flushed.
   const std::string dir = std::filesystem::path(path_).parent_path().string();
   const int dirFd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);

@@ -25,7 +25,10 @@ int removeStaleTemporaries(const std::string& directory, const std::string& pref
 
 class AtomicFileWriter {
  public:
-  explicit AtomicFileWriter(std::string path);
+  // Without `flushToDisk` the file is renamed into place unflushed: atomic
+  // against a crash of the process, not against a power cut. For
+  // intermediate files whose checksums are checked before reuse.
+  explicit AtomicFileWriter(std::string path, bool flushToDisk = true);
   AtomicFileWriter(const AtomicFileWriter&) = delete;
   AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
   ~AtomicFileWriter();
@@ -40,6 +43,7 @@ class AtomicFileWriter {
   std::string temporaryPath_;
   int fd_ = -1;
   uint64_t written_ = 0;
+  bool flushToDisk_ = true;
 };
 
 }  // namespace svodag

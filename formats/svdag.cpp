@@ -237,7 +237,7 @@ SvdagFile::~SvdagFile() {
 }
 
 void writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
-                const std::string& metadataJson) {
+                const std::string& metadataJson, const WriteOptions& write) {
   if (dag.depth < kMinDepth || dag.depth > kMaxDepth || static_cast<int>(dag.interior.size()) != dag.depth - 2)
     throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(dag.depth) + " with " +
                                          std::to_string(dag.interior.size() + 1) + " levels");
@@ -247,12 +247,12 @@ void writeSvdag(const std::string& path, const DagView& dag, const WorldTransfor
   std::vector<LevelSource> levels;
   for (auto words : dag.interior) levels.push_back({asBytes(words), {}, interiorNodeCount(words)});
   levels.push_back({asBytes(dag.leaves), {}, dag.leaves.size()});
-  writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson);
+  writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson, write);
 }
 
 void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
                       const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
-                      const std::function<void()>& afterSection) {
+                      const WriteOptions& write) {
   if (depth < kMinDepth || depth > kMaxDepth || static_cast<int>(levels.size()) != depth - 1)
     throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(depth) + " with " +
                                          std::to_string(levels.size()) + " levels");
@@ -300,7 +300,7 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
   header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
   header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));
 
-  AtomicFileWriter out(path);
+  AtomicFileWriter out(path, write.flushToDisk);
   out.write(&header, sizeof header);
   out.write(table.data(), table.size() * sizeof(SectionEntry));
   std::vector<char> buffer;
@@ -330,7 +330,7 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
       ::close(fd);
       if (copied != table[i].length) throw Error(ErrorKind::Io, levels[i].file + ": changed while it was copied");
     }
-    if (afterSection) afterSection();
+    if (write.afterSection) write.afterSection();
   }
   if (out.written() != offset) throw Error(ErrorKind::Internal, path + ": wrote " + std::to_string(out.written()) + " bytes, laid out " + std::to_string(offset));
   out.commit();

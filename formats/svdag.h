@@ -61,14 +61,17 @@ struct LevelSource {
 // minimal canonical DAG of `voxelCount` voxels (the merge builds them so;
 // `svodag verify` checks it). The bytes are those writeSvdag gives for the
 // same DAG. File levels are read twice: once for the checksums, once to copy.
-// `afterSection` runs after each section is written (progress, fault injection).
+struct WriteOptions {
+  bool flushToDisk = true;            // see AtomicFileWriter (formats/file_io.h)
+  std::function<void()> afterSection;  // after each section (progress, fault injection)
+};
 void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
                       const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
-                      const std::function<void()>& afterSection = {});
+                      const WriteOptions& write = {});
 
 // Writes the DAG atomically. `metadataJson` must be a JSON object; the
 // writer refuses an empty DAG and a non-canonical one.
 void writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
-                const std::string& metadataJson);
+                const std::string& metadataJson, const WriteOptions& write = {});
 
 }  // namespace svodag

@@ -461,7 +461,7 @@ BuildReport build(const BuildOptions& options) {
     report.binnedTriangles = std::stoull((*e)[1]);
   }
   if (!binsReady) {
-    checkFreeSpace(work.root(), uint64_t(double(scan.triangles) * sizeof(Triangle) * 1.5) + (16u << 20), "partitioning the triangles");
+    checkFreeSpace(work.root(), uint64_t(double(scan.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
     progress.beginStage("partition", scan.triangles, "triangles");
     TrianglePartitioner partitioner(grid, transform, binBy, work.bins(), work.binIndex(), budget / 4);
     std::vector<Triangle> batch;
@@ -515,7 +515,7 @@ BuildReport build(const BuildOptions& options) {
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
   std::stable_sort(todo.begin(), todo.end(), [&](uint64_t a, uint64_t b) { return bins.triangles(binOf(a)) > bins.triangles(binOf(b)); });
-  checkFreeSpace(work.root(), 64u << 20, "building the tiles");
+  checkFreeSpace(work.root(), 1u << 20, "building the tiles");
   progress.beginStage("tiles", tiles.size(), "tiles");
   progress.advance(report.tilesReused);
   std::atomic<size_t> next{0};
@@ -590,7 +590,7 @@ BuildReport build(const BuildOptions& options) {
   described.inputs = goodInputs;
   writeSvdagLevels(options.output, depth, merged.levels(), transform, report.voxels,
                    buildMetadata(described, depth, transform, report.triangles, report.skippedTriangles, report.voxels),
-                   [] { crashPoint("write-section"); });
+                   {.flushToDisk = true, .afterSection = [] { crashPoint("write-section"); }});
   report.fileBytes = std::filesystem::file_size(options.output);
   journal.append({"done", hex64(fileChecksum(options.output)), std::to_string(report.fileBytes)});
   progress.advance();
@@ -604,7 +604,8 @@ BuildReport build(const BuildOptions& options) {
   }
   report.peakResidentBytes = currentMemoryUse().peak;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  progress.finish(nlohmann::json{{"output", options.output}, {"voxels", report.voxels}, {"dag_nodes", report.dagNodes},
+  progress.finish(nlohmann::json{{"output", options.output}, {"triangles", report.triangles}, {"depth", depth}, {"tile_depth", tileDepth},
+                                 {"voxels", report.voxels}, {"svo_nodes", report.svoNodes}, {"dag_nodes", report.dagNodes},
                                  {"file_bytes", report.fileBytes}, {"tiles", report.tiles}, {"tiles_reused", report.tilesReused},
                                  {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}
                       .dump());

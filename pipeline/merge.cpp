@@ -20,7 +20,8 @@ namespace {
 // A merged level, written front to back through a buffer.
 class LevelWriter {
  public:
-  explicit LevelWriter(const std::string& path) : out_(path) { buffer_.reserve(kBuffer); }
+  // Unflushed: merged levels live only until the file is written.
+  explicit LevelWriter(const std::string& path) : out_(path, false) { buffer_.reserve(kBuffer); }
   template <class T>
   void put(const T* items, size_t count) {
     const auto* bytes = reinterpret_cast<const uint8_t*>(items);

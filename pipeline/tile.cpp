@@ -42,7 +42,9 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
   for (int a = 0; a < 3; ++a) tileTransform.origin[a] = transform.origin[a] + double(first[a]) * transform.voxelSize;
   const nlohmann::json meta = {{"tool", "svodag"}, {"tool_version", SVODAG_VERSION}, {"tile", tile},
                                {"grid_depth", grid.depth}, {"tile_depth", grid.tileDepth}};
-  writeSvdag(path, dag.view(), tileTransform, meta.dump());
+  // Unflushed: a rerun checks the tile against its journal checksum anyway,
+  // and a flush per tile costs more than many tiles take to build.
+  writeSvdag(path, dag.view(), tileTransform, meta.dump(), {.flushToDisk = false});
   outcome.fileBytes = std::filesystem::file_size(path);
   outcome.fileChecksum = fileChecksum(path);
   return outcome;

@@ -96,4 +96,42 @@ set +e
 "$svodag" build "$mesh" -o "$work/x.svdag" --depth 5 --mode fastest 2>"$work/err"; code=$?
 set -e
 [ $code -eq 2 ] && grep -q "expected conservative, thin, sample or exact" "$work/err" || fail "a bad --mode: exit $code, $(cat "$work/err")"
+
+# Several inputs: one scene; a bad one is named, left out, and exit 6
+cp "$mesh" "$work/good.ply"
+set +e
+"$svodag" build "$work/good.ply" "$work/bad.off" -o "$work/union.svdag" --depth 8 2>"$work/err"; code=$?
+set -e
+[ $code -eq 6 ] || fail "a union with a bad input exited $code, not 6: $(cat "$work/err")"
+grep -q "left out: .*bad.off:6: face 0: vertex index 9" "$work/err" || fail "the left-out input is not named: $(cat "$work/err")"
+levels() { "$svodag" info "$1" | grep '^level'; }
+[ "$(levels "$work/union.svdag")" = "$(levels "$work/a.svdag")" ] || fail "the union without the bad input has other voxels than the good input's build"
+set +e
+"$svodag" build "$work/good.ply" "$work/bad.off" -o "$work/strict.svdag" --depth 8 --strict 2>"$work/err"; code=$?
+set -e
+[ $code -eq 3 ] && [ ! -e "$work/strict.svdag" ] || fail "--strict with a bad input exited $code"
+
+# --each: one DAG per input into a directory; failures reported at the end
+set +e
+"$svodag" build "$work/good.ply" "$work/bad.off" "$work/cube.off" --each -o "$work/each" --depth 8 2>"$work/err"; code=$?
+set -e
+[ $code -eq 6 ] || fail "--each with a bad input exited $code"
+[ -f "$work/each/good.svdag" ] && [ -f "$work/each/cube.svdag" ] && [ ! -e "$work/each/bad.svdag" ] || fail "--each outputs: $(ls "$work/each")"
+tail -2 "$work/err" | grep -q "1 of 3 inputs failed" || fail "--each does not sum up the failures: $(cat "$work/err")"
+[ "$(levels "$work/each/good.svdag")" = "$(levels "$work/a.svdag")" ] || fail "--each built a different DAG"
+
+# --progress json: one JSON object per line, stages in order, a final summary
+"$svodag" build "$mesh" -o "$work/p.svdag" --depth 8 --progress json 2>"$work/progress"
+/usr/bin/python3 - "$work/progress" <<'PY' || fail "--progress json"
+import json, sys
+events = [json.loads(l) for l in open(sys.argv[1]) if l.startswith("{")]
+stages = [e["stage"] for e in events if e["event"] == "stage_begin"]
+assert stages == ["scan", "partition", "tiles", "merge", "write"], stages
+done = events[-1]
+assert done["event"] == "done" and done["voxels"] > 0 and done["peak_rss_bytes"] > 0, done
+PY
+
+# Open files do not grow with the number of tiles: 4096 tiles under ulimit -n 32
+(ulimit -n 32; "$svodag" build "$mesh" -o "$work/files.svdag" --depth 9 --tile-depth 3 2>"$work/err") || fail "ulimit -n 32: $(cat "$work/err")"
+"$svodag" verify "$work/files.svdag" >/dev/null || fail "verify after many tiles"
 echo "cli_test: all checks passed"

@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 
 #include "formats/file_io.h"
 
@@ -80,6 +81,17 @@ void VertexStore::spillTo(uint64_t capacity) {
   }
   if (size_ > 0) std::memcpy(data_, old, size_ * kVertexBytes);
   heap_.reset();
+}
+
+// The process's file-backed resident pages (/proc/self/statm, third field:
+// shared pages, which is what the mapped vertex file and mapped inputs are).
+void VertexStore::limitResident() const {
+  touches_ = 0;
+  std::ifstream statm("/proc/self/statm");
+  uint64_t size = 0, resident = 0, shared = 0;
+  if (!(statm >> size >> resident >> shared)) return;
+  static const uint64_t page = uint64_t(::sysconf(_SC_PAGESIZE));
+  if (shared * page > budget_) ::madvise(data_, capacity_ * kVertexBytes, MADV_DONTNEED);
 }
 
 void VertexStore::mapCapacity(uint64_t capacity) {
