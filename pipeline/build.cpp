@@ -572,12 +572,18 @@ BuildReport build(const BuildOptions& options) {
   // Stage 4: merge the tiles level by level, then the levels above them.
   std::vector<std::string> tilePaths;
   for (const auto& t : tileFiles) tilePaths.push_back(t.path);
-  checkFreeSpace(work.root(), filesBytes(tilePaths), "merging the tiles");
+  // The merged levels, and per level a remapped copy of the tiles' level and its map.
+  checkFreeSpace(work.root(), 3 * filesBytes(tilePaths), "merging the tiles");
   progress.beginStage("merge", uint64_t(depth - 1), "levels");
-  const MergedDag merged = mergeTileDags(grid, tileFiles, [&](int g) { return work.level(g); }, [&](int) {
+  MergeOptions merge;
+  merge.levelPath = [&](int g) { return work.level(g); };
+  merge.scratchPath = [&](const std::string& name) { return work.root() + "/levels/" + name + ".scratch"; };
+  merge.onLevel = [&](int) {
     progress.advance();
     crashPoint("merge-level");
-  });
+  };
+  merge.threads = threads;
+  const MergedDag merged = mergeTileDags(grid, tileFiles, merge);
   progress.advance(uint64_t(grid.tileLevels()));
   progress.endStage();
   for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;

@@ -4,14 +4,17 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cerrno>
 #include <cstring>
+#include <memory>
 #include <numeric>
 #include <queue>
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "pipeline/parallel.h"
 
 namespace svodag {
 
@@ -43,106 +46,186 @@ class LevelWriter {
   std::vector<uint8_t> buffer_;
 };
 
-// Word offset -> node ordinal in an interior level: one bit per word where a
-// node starts, and the count of starts before each 64-word block.
-class NodeStarts {
+// pread/pwrite that finish or throw, naming the file and the byte.
+void readAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset) {
+  auto* p = static_cast<uint8_t*>(data);
+  for (size_t done = 0; done < bytes;) {
+    const ssize_t n = ::pread(fd, p + done, bytes - done, off_t(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throwIoError(path, "read failed at byte " + std::to_string(offset + done), n < 0 ? errno : EIO);
+    done += size_t(n);
+  }
+}
+
+void writeAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset) {
+  const auto* p = static_cast<const uint8_t*>(data);
+  for (size_t done = 0; done < bytes;) {
+    const ssize_t n = ::pwrite(fd, p + done, bytes - done, off_t(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throwIoError(path, "write failed at byte " + std::to_string(offset + done), n < 0 ? errno : ENOSPC);
+    done += size_t(n);
+  }
+}
+
+// A scratch file of the merge, open for reading and writing at offsets.
+class ScratchFile {
  public:
-  NodeStarts() = default;
-  // Built while a cursor walks the level: mark() every node's first word in
-  // order, then finish(). (Walking the level again would read it back in.)
-  explicit NodeStarts(size_t words) : bits_(words / 64 + 1, 0) {}
-  void mark(size_t offset) { bits_[offset / 64] |= uint64_t{1} << (offset % 64); }
-  void finish() {
-    before_.resize(bits_.size());
-    uint32_t count = 0;
-    for (size_t b = 0; b < bits_.size(); ++b) before_[b] = count, count += uint32_t(std::popcount(bits_[b]));
+  ScratchFile(std::string path, uint64_t bytes) : path_(std::move(path)) {
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) throwIoError(path_, "cannot create", errno);
+    if (::ftruncate(fd_, off_t(bytes)) != 0) throwIoError(path_, "cannot size to " + std::to_string(bytes) + " bytes", errno);
   }
-  uint32_t ordinal(uint32_t offset) const {
-    return before_[offset / 64] + uint32_t(std::popcount(bits_[offset / 64] & ((uint64_t{1} << (offset % 64)) - 1)));
+  ScratchFile(const ScratchFile&) = delete;
+  ScratchFile& operator=(const ScratchFile&) = delete;
+  ~ScratchFile() {
+    ::close(fd_);
+    ::unlink(path_.c_str());  // scratch: gone once its level is merged
   }
+  int fd() const { return fd_; }
+  const std::string& path() const { return path_; }
 
  private:
-  std::vector<uint64_t> bits_;
-  std::vector<uint32_t> before_;
+  std::string path_;
+  int fd_ = -1;
 };
 
-// One level of a tile's file, read front to back through a small buffer
-// with pread: the merge reads thousands of tiles at once, and memory-mapped
-// files would keep a page (or a large folio) of each resident, counted in
-// the build's memory. The file is opened for each refill, so the number of
-// open files does not grow with the number of tiles.
-class SectionReader {
+// A tile's region of a scratch file, read front to back through a small
+// buffer: pass B reads every tile's region at once, so the buffers are what
+// its memory grows with.
+class RegionReader {
  public:
-  SectionReader() = default;
-  SectionReader(std::string path, uint64_t offset, uint64_t bytes, size_t buffer)
-      : path_(std::move(path)), offset_(offset), bytes_(bytes), capacity_(std::max<size_t>(buffer, 64)) {}
-
+  RegionReader(const ScratchFile* file, uint64_t offset, uint64_t bytes, size_t buffer)
+      : file_(file), offset_(offset), bytes_(bytes), capacity_(std::max<size_t>(buffer, 64)) {}
   uint64_t bytes() const { return bytes_; }
-  // `count` bytes at `pos` of the section (pos + count <= bytes()).
+  // `count` bytes at `pos` of the region (pos + count <= bytes()).
   const uint8_t* at(uint64_t pos, size_t count) {
-    if (pos < start_ || pos + count > start_ + buffer_.size()) refill(pos);
+    if (pos < start_ || pos + count > start_ + buffer_.size()) {
+      buffer_.resize(size_t(std::min<uint64_t>(std::max(capacity_, count), bytes_ - pos)));
+      readAt(file_->fd(), file_->path(), buffer_.data(), buffer_.size(), offset_ + pos);
+      start_ = pos;
+    }
     return buffer_.data() + (pos - start_);
   }
   void release() { buffer_ = {}; }
 
  private:
-  void refill(uint64_t pos) {
-    const size_t want = size_t(std::min<uint64_t>(capacity_, bytes_ - pos));
-    buffer_.resize(want);
-    const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0) throwIoError(path_, "cannot open", errno);
-    for (size_t done = 0; done < want;) {
-      const ssize_t n = ::pread(fd, buffer_.data() + done, want - done, off_t(offset_ + pos + done));
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) {
-        const int err = n < 0 ? errno : EIO;
-        ::close(fd);
-        throwIoError(path_, "read failed at byte " + std::to_string(offset_ + pos + done) + " (did the tile change after it was checked?)", err);
-      }
-      done += size_t(n);
-    }
-    ::close(fd);
-    start_ = pos;
-  }
-
-  std::string path_;
-  uint64_t offset_ = 0, bytes_ = 0;
-  size_t capacity_ = 64;
+  const ScratchFile* file_;
+  uint64_t offset_, bytes_;
+  size_t capacity_;
   uint64_t start_ = 0;
   std::vector<uint8_t> buffer_;
 };
 
-// What the merge keeps of one tile while it works up through the levels.
+// A tile's map (its node's reference -> the merged node's reference) for one
+// level, written as pass B finds them: entries come in increasing order of
+// the tile's reference, so a small window is buffered and written at once.
+class MapWriter {
+ public:
+  MapWriter(const ScratchFile* file, uint64_t offset, uint64_t entries, size_t buffer)
+      : file_(file), offset_(offset), entries_(entries), capacity_(std::max<size_t>(buffer / 4, 16)) {}
+  void set(uint64_t index, uint32_t value) {
+    if (index >= base_ + window_.size() && index < base_ + capacity_ && !window_.empty()) {
+      window_.resize(size_t(index - base_) + 1, 0);
+    } else if (window_.empty() || index >= base_ + capacity_) {
+      flush();
+      base_ = index;
+      window_.assign(1, 0);
+    }
+    window_[size_t(index - base_)] = value;
+  }
+  void flush() {
+    if (window_.empty()) return;
+    if (base_ + window_.size() > entries_) throw Error(ErrorKind::Internal, "merge: a map entry beyond its tile's level");
+    writeAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4, offset_ + base_ * 4);
+    window_ = {};
+  }
+
+ private:
+  const ScratchFile* file_;
+  uint64_t offset_, entries_;
+  size_t capacity_;
+  uint64_t base_ = 0;
+  std::vector<uint32_t> window_;
+};
+
+// What the merge knows of one tile: where its levels are in its file.
 struct TileState {
   std::string path;
   std::vector<std::pair<uint64_t, uint64_t>> levels;  // offset and bytes of each level in the file, root first
-  std::vector<uint32_t> childMap;  // node ordinal in the level below -> merged reference
-  NodeStarts childStarts;          // for an interior level below
 };
-
-// Each tile reads through a buffer of its own: about 32 MiB for all of them.
-size_t readBuffer(size_t tiles) { return std::clamp<size_t>((size_t{32} << 20) / std::max<size_t>(1, tiles), 4096, size_t{1} << 20); }
 
 template <class T>
 std::span<const uint8_t> bytesOf(std::span<const T> items) {
   return {reinterpret_cast<const uint8_t*>(items.data()), items.size_bytes()};
 }
 
-uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
+// Byte offsets of each tile's region in a file laid out tile after tile.
+std::vector<uint64_t> regions(const std::vector<uint64_t>& sizes) {
+  std::vector<uint64_t> offsets(sizes.size() + 1, 0);
+  for (size_t t = 0; t < sizes.size(); ++t) offsets[t + 1] = offsets[t] + sizes[t];
+  return offsets;
+}
+
+// Each tile's buffers in pass B: about 16 MiB for all of them together.
+size_t bufferPerTile(size_t tiles) { return std::clamp<size_t>((size_t{16} << 20) / std::max<size_t>(1, tiles), 256, size_t{256} << 10); }
+
+// Pass A of a level: every tile's nodes with their children's references
+// replaced by the merged ones (from the level below's map), into the tile's
+// region of `remapped`. One tile at a time per thread: its level and its
+// child map are all it holds. Leaves are copied as they are.
+void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const ScratchFile* childMap,
+                const std::vector<uint64_t>& childMapRegions, const ScratchFile& remapped,
+                const std::vector<uint64_t>& remappedRegions, int threads) {
+  std::atomic<size_t> next{0};
+  onThreads(threads, [&](int) {
+    std::vector<uint32_t> words, map;
+    std::vector<uint8_t> bytes;
+    for (size_t t; (t = next.fetch_add(1)) < tiles.size();) {
+      const auto [offset, size] = tiles[t].levels[size_t(l)];
+      bytes.resize(size_t(size));
+      const int fd = ::open(tiles[t].path.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd < 0) throwIoError(tiles[t].path, "cannot open", errno);
+      try {
+        readAt(fd, tiles[t].path, bytes.data(), bytes.size(), offset);
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      ::close(fd);
+      if (!leaves) {
+        map.resize(size_t((childMapRegions[t + 1] - childMapRegions[t]) / 4));
+        readAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4, childMapRegions[t]);
+        words.resize(bytes.size() / 4);
+        std::memcpy(words.data(), bytes.data(), bytes.size());
+        for (size_t w = 0; w < words.size();) {
+          const int children = std::popcount(childMaskOf(words[w]));
+          for (int k = 1; k <= children; ++k) words[w + size_t(k)] = map.at(words[w + size_t(k)]);
+          w += 1 + size_t(children);
+        }
+        std::memcpy(bytes.data(), words.data(), bytes.size());
+      }
+      writeAt(remapped.fd(), remapped.path(), bytes.data(), bytes.size(), remappedRegions[t]);
+    }
+  });
+}
+
+// Pass B of the leaf level: a k-way merge of the tiles' sorted leaves.
+uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
+                     const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path) {
   using Head = std::pair<uint64_t, uint32_t>;  // mask, tile
   std::priority_queue<Head, std::vector<Head>, std::greater<Head>> heap;
-  std::vector<uint64_t> pos(tiles.size(), 0);
-  std::vector<SectionReader> readers(tiles.size());
+  std::vector<uint64_t> pos(tileCount, 0);
+  std::vector<RegionReader> readers;
+  std::vector<MapWriter> maps;
+  const size_t buffer = bufferPerTile(tileCount);
   auto leafAt = [&](uint32_t t) {
     uint64_t mask;
     std::memcpy(&mask, readers[t].at(pos[t] * 8, 8), 8);
     return mask;
   };
-  for (uint32_t t = 0; t < tiles.size(); ++t) {
-    const auto [offset, bytes] = tiles[t].levels.back();
-    readers[t] = SectionReader(tiles[t].path, offset, bytes, readBuffer(tiles.size()));
-    tiles[t].childMap.clear();
-    tiles[t].childMap.reserve(bytes / 8);
+  for (uint32_t t = 0; t < tileCount; ++t) {
+    readers.emplace_back(&remapped, regionsOf[t], regionsOf[t + 1] - regionsOf[t], buffer);
+    maps.emplace_back(&map, mapRegions[t], (mapRegions[t + 1] - mapRegions[t]) / 4, buffer);
     heap.push({leafAt(t), t});
   }
   LevelWriter out(path);
@@ -155,34 +238,37 @@ uint64_t mergeLeaves(std::vector<TileState>& tiles, const std::string& path) {
       out.put(&mask, 1);
       last = mask, ++count;
     }
-    tiles[t].childMap.push_back(uint32_t(count - 1));
-    if (++pos[t] * 8 < readers[t].bytes()) heap.push({leafAt(t), t});
-    else readers[t].release();
+    maps[t].set(pos[t], uint32_t(count - 1));
+    if (++pos[t] * 8 < readers[t].bytes()) {
+      heap.push({leafAt(t), t});
+    } else {
+      readers[t].release();
+      maps[t].flush();
+    }
   }
   out.commit();
   return count;
 }
 
-// One interior level of the tiles (tile-local level l), merged.
-uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, const std::string& path) {
+// Pass B of an interior level: a k-way merge of the tiles' remapped nodes
+// (sorted, because the remapping is increasing), equal nodes folded.
+uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
+                       const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path) {
   struct Cursor {
-    SectionReader reader;
-    uint64_t pos = 0;  // word offset in the level
-    uint64_t words = 0;
+    RegionReader reader;
+    MapWriter map;
+    uint64_t pos = 0;  // word offset in the tile's level
     uint32_t node[9];
     int length = 0;
   };
-  std::vector<Cursor> cursors(tiles.size());
+  std::vector<Cursor> cursors;
+  const size_t buffer = bufferPerTile(tileCount);
   auto load = [&](uint32_t t) {
     Cursor& c = cursors[t];
-    uint32_t header;
-    std::memcpy(&header, c.reader.at(c.pos * 4, 4), 4);
-    const int children = std::popcount(childMaskOf(header));
-    if (c.pos + 1 + uint64_t(children) > c.words) throw Error(ErrorKind::Internal, tiles[t].path + ": a node runs past its level");
-    uint32_t refs[8];
-    std::memcpy(refs, c.reader.at(c.pos * 4 + 4, size_t(children) * 4), size_t(children) * 4);
-    c.node[0] = header;
-    for (int k = 0; k < children; ++k) c.node[1 + k] = tiles[t].childMap[childIsLeaf ? refs[k] : tiles[t].childStarts.ordinal(refs[k])];
+    std::memcpy(&c.node[0], c.reader.at(c.pos * 4, 4), 4);
+    const int children = std::popcount(childMaskOf(c.node[0]));
+    if ((c.pos + 1 + uint64_t(children)) * 4 > c.reader.bytes()) throw Error(ErrorKind::Internal, "merge: a node runs past its level");
+    std::memcpy(&c.node[1], c.reader.at(c.pos * 4 + 4, size_t(children) * 4), size_t(children) * 4);
     c.length = 1 + children;
   };
   auto greater = [&](uint32_t a, uint32_t b) {
@@ -190,13 +276,9 @@ uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, c
     return std::lexicographical_compare(cb.node, cb.node + cb.length, ca.node, ca.node + ca.length);
   };
   std::priority_queue<uint32_t, std::vector<uint32_t>, decltype(greater)> heap(greater);
-  std::vector<std::vector<uint32_t>> maps(tiles.size());
-  std::vector<NodeStarts> starts;
-  for (uint32_t t = 0; t < tiles.size(); ++t) {
-    const auto [offset, bytes] = tiles[t].levels[size_t(l)];
-    cursors[t].reader = SectionReader(tiles[t].path, offset, bytes, readBuffer(tiles.size()));
-    cursors[t].words = bytes / 4;
-    starts.emplace_back(size_t(bytes / 4));
+  for (uint32_t t = 0; t < tileCount; ++t) {
+    cursors.push_back({RegionReader(&remapped, regionsOf[t], regionsOf[t + 1] - regionsOf[t], buffer),
+                       MapWriter(&map, mapRegions[t], (mapRegions[t + 1] - mapRegions[t]) / 4, buffer)});
     load(t);
     heap.push(t);
   }
@@ -218,22 +300,17 @@ uint64_t mergeInterior(std::vector<TileState>& tiles, int l, bool childIsLeaf, c
       lastLength = c.length;
       ++count;
     }
-    maps[t].push_back(lastOffset);
-    starts[t].mark(size_t(c.pos));
+    c.map.set(c.pos, lastOffset);
     c.pos += uint64_t(c.length);
-    if (c.pos < c.words) {
+    if (c.pos * 4 < c.reader.bytes()) {
       load(t);
       heap.push(t);
     } else {
       c.reader.release();
+      c.map.flush();
     }
   }
   out.commit();
-  for (uint32_t t = 0; t < tiles.size(); ++t) {
-    starts[t].finish();
-    tiles[t].childStarts = std::move(starts[t]);
-    tiles[t].childMap = std::move(maps[t]);
-  }
   return count;
 }
 
@@ -279,8 +356,7 @@ std::vector<LevelSource> MergedDag::levels() const {
   return out;
 }
 
-MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles,
-                        const std::function<std::string(int)>& levelPath, const std::function<void(int)>& onLevel) {
+MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options) {
   if (tiles.empty()) throw Error(ErrorKind::Internal, "merge: no tiles");
   std::vector<TileState> states;
   states.reserve(tiles.size());
@@ -300,26 +376,49 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
     state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(dag.leaves.data()) - base), dag.leaves.size_bytes()});
     states.push_back(std::move(state));
   }
-  const int leafLevel = grid.depth - 2;
   MergedDag out;
   out.topLevels.resize(size_t(grid.tileLevels()));
   out.nodesPerLevel.resize(size_t(grid.depth - 1));
   out.levelFiles.resize(size_t(grid.tileDepth - 1));
-  // Tile-local level l is global level l + tileLevels.
+  // Tile-local level l is global level l + tileLevels. Its map has one entry
+  // per reference into the level: per leaf, or per word of an interior level.
   const int tileLeaf = grid.tileDepth - 2;
-  out.levelFiles[size_t(tileLeaf)] = levelPath(leafLevel);
-  out.nodesPerLevel[size_t(leafLevel)] = mergeLeaves(states, out.levelFiles[size_t(tileLeaf)]);
-  onLevel(leafLevel);
-  for (int l = tileLeaf - 1; l >= 0; --l) {
+  auto levelSizes = [&](int l) {
+    std::vector<uint64_t> sizes;
+    for (const TileState& s : states) sizes.push_back(s.levels[size_t(l)].second);
+    return sizes;
+  };
+  auto mapSizes = [&](int l) {
+    std::vector<uint64_t> sizes;
+    for (const TileState& s : states) sizes.push_back(s.levels[size_t(l)].second / (l == tileLeaf ? 8 : 4) * 4);
+    return sizes;
+  };
+  std::unique_ptr<ScratchFile> childMap;
+  std::vector<uint64_t> childMapRegions;
+  for (int l = tileLeaf; l >= 0; --l) {
     const int g = l + grid.tileLevels();
-    out.levelFiles[size_t(l)] = levelPath(g);
-    out.nodesPerLevel[size_t(g)] = mergeInterior(states, l, l + 1 == tileLeaf, out.levelFiles[size_t(l)]);
-    onLevel(g);
+    const auto remappedRegions = regions(levelSizes(l));
+    const auto mapRegions = regions(mapSizes(l));
+    auto remapped = std::make_unique<ScratchFile>(options.scratchPath("remapped"), remappedRegions.back());
+    remapLevel(states, l, l == tileLeaf, childMap.get(), childMapRegions, *remapped, remappedRegions, options.threads);
+    childMap.reset();
+    auto map = std::make_unique<ScratchFile>(options.scratchPath("map"), mapRegions.back());
+    out.levelFiles[size_t(l)] = options.levelPath(g);
+    out.nodesPerLevel[size_t(g)] = l == tileLeaf ? mergeLeaves(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)])
+                                                 : mergeInterior(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)]);
+    remapped.reset();
+    childMap = std::move(map);
+    childMapRegions = mapRegions;
+    if (options.onLevel) options.onLevel(g);
   }
   // Every tile's root is the first (only) node of its level 0.
   std::vector<std::pair<uint64_t, uint32_t>> roots;
-  for (size_t i = 0; i < tiles.size(); ++i) roots.push_back({tiles[i].tile, states[i].childMap.at(0)});
-  states.clear();
+  for (size_t i = 0; i < tiles.size(); ++i) {
+    uint32_t root = 0;
+    readAt(childMap->fd(), childMap->path(), &root, 4, childMapRegions[i]);
+    roots.push_back({tiles[i].tile, root});
+  }
+  childMap.reset();
   buildTopLevels(grid, std::move(roots), out);
   return out;
 }

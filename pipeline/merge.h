@@ -6,9 +6,14 @@
 // to the merged level below, keep that order (the map from a tile's nodes to
 // the merged nodes is increasing, because both are sorted the same way), so
 // every merged level is a k-way merge of sorted runs with equal nodes folded
-// into one: the unique minimal DAG, the bytes of a build without tiles. A
-// tile's levels are read from its mapped file once, front to back; what the
-// merge holds in memory is the map of each tile's nodes at the level below.
+// into one: the unique minimal DAG, the bytes of a build without tiles.
+//
+// Memory does not grow with the DAG: each level takes two passes over
+// scratch files. Pass A, tile by tile on the threads, replaces each node's
+// child references with the merged ones (read from the map of the level
+// below, which it holds for one tile at a time). Pass B merges the remapped
+// tiles through a small buffer each and writes the merged level, and each
+// tile's map for the level above (tile reference -> merged reference).
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -33,9 +38,13 @@ struct MergedDag {
   std::vector<LevelSource> levels() const;
 };
 
-// `levelPath(g)` names the file for global level g; `onLevel` runs after each
-// level (progress, crash points).
-MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles,
-                        const std::function<std::string(int)>& levelPath, const std::function<void(int)>& onLevel);
+struct MergeOptions {
+  std::function<std::string(int)> levelPath;            // the file for merged global level g
+  std::function<std::string(const std::string&)> scratchPath;  // a scratch file by name (removed when done)
+  std::function<void(int)> onLevel;                     // after each level (progress, crash points)
+  int threads = 1;                                      // for pass A
+};
+
+MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options);
 
 }  // namespace svodag

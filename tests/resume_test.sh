@@ -59,7 +59,7 @@ for point in "${points[@]}"; do
 done
 
 # Kills from outside at arbitrary moments, as a user or a scheduler does.
-for delay in 0.05 0.2 0.4 0.7; do
+for delay in 0.03 0.08 0.15 0.25; do
   out="$dir/out.svdag"
   work="$dir/work"
   rm -rf "$out" "$work"
