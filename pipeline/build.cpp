@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <mutex>
 #include <span>
 #include <thread>
@@ -204,12 +205,13 @@ namespace {
 
 // Bytes one tile build needs per voxel of the tile's surface: bricks in the
 // brick map, its sort scratch, the octree and the reduction's tables
-// (measured on the scans in ../shared/data: docs/scaling.md).
-constexpr double kTileBytesPerFaceVoxel = 48.0;
+// (measured: about 25 MB per tile of 1024^3 on the bunny at depth 16, whose
+// tiles hold about 1 M voxels each; docs/scaling.md).
+constexpr double kTileBytesPerFaceVoxel = 16.0;
 // A surface crosses a tile of edge n in up to about 3 n^2 voxels.
 constexpr double kFaceVoxelsPerTileFace = 3.0;
-// The merge maps tiles' files; each tile is one mapping (vm.max_map_count).
-constexpr uint64_t kMaxTiles = 20000;
+// A full brick of a solid tile: brick map, sort scratch, octree, reduction.
+constexpr double kBytesPerSolidBrick = 64.0;
 
 struct InputFile {
   std::string path;
@@ -248,9 +250,16 @@ std::string manifestJson(const std::vector<InputFile>& inputs, const BuildOption
       .dump(2);
 }
 
+// The file's text; "" when it does not exist. Any other failure is an error:
+// an unreadable manifest must not pass for a missing one (that would start
+// the build over and discard its finished work).
 std::string readText(const std::string& path) {
+  std::error_code error;
+  if (!std::filesystem::exists(path, error) && !error) return "";
   std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (error || in.bad() || !in.is_open()) throw Error(ErrorKind::Io, path + ": cannot read" + (error ? ": " + error.message() : ""));
+  return text;
 }
 
 void writeText(const std::string& path, const std::string& text) {
@@ -282,6 +291,13 @@ uint64_t filesBytes(const std::vector<std::string>& paths) {
 struct TileRecord {
   uint64_t voxels = 0, bytes = 0, checksum = 0, svoNodes = 0, openRays = 0;
 };
+
+// A count in the journal; a damaged one is an error naming the journal.
+uint64_t journalCount(const std::string& text, const std::string& journal) {
+  if (text.empty() || text.size() > 19 || text.find_first_not_of("0123456789") != std::string::npos)
+    throw Error(ErrorKind::Format, journal + ": expected a count, found '" + text + "' (remove the work directory or give --force)");
+  return std::stoull(text);
+}
 
 std::vector<std::string> tileEntry(uint64_t tile, const TileRecord& r) {
   return {"tile", hex64(tile), std::to_string(r.voxels), std::to_string(r.bytes), hex64(r.checksum), std::to_string(r.svoNodes),
@@ -318,17 +334,35 @@ uint64_t parseByteSize(const std::string& text, const std::string& what) {
   return uint64_t(value * scale);
 }
 
-int chooseTileDepth(int depth, uint64_t memoryBudget, int threads) {
+namespace {
+
+// Worst-case bytes of one tile build of depth k: a surface crosses a tile
+// in about 3 n^2 voxels; a solid tile can be full (2^(3k-6) bricks).
+double tileBytes(int k, bool solid) {
+  return solid ? kBytesPerSolidBrick * std::pow(2.0, 3 * k - 6) : kTileBytesPerFaceVoxel * kFaceVoxelsPerTileFace * std::pow(4.0, k);
+}
+
+}  // namespace
+
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid) {
   // Half of the budget goes to the tiles in flight, one per thread; the rest
   // is for the bins being read, the merge and the reporter.
   const double perTile = double(memoryBudget) * 0.5 / std::max(1, threads);
   int k = kMinDepth;
-  while (k < depth && kTileBytesPerFaceVoxel * kFaceVoxelsPerTileFace * std::pow(4.0, k + 1) <= perTile) ++k;
+  while (k < depth && tileBytes(k + 1, solid) <= perTile) ++k;
   // At least 512 tiles' worth of grid when the grid allows it, so that the
-  // threads have many tiles to share; not so many that the merge maps too many.
+  // threads have many tiles to share; at most 8^6 tiles for surfaces, 8^7
+  // for solid fill (the merge's cost per tile, and the scan of bins, grow
+  // with their number; solid tiles need the smaller size more).
   k = std::min(k, std::max(kMinDepth, depth - 3));
-  while (depth - k > 6 && k < depth) ++k;
+  while (depth - k > (solid ? 7 : 6) && k < depth) ++k;
   return k;
+}
+
+int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid) {
+  // Fewer tiles at once when tiles had to be larger than the budget's share.
+  const double fit = double(memoryBudget) * 0.5 / tileBytes(tileDepth, solid);
+  return std::clamp(int(fit), 1, std::max(1, threads));
 }
 
 BuildReport build(const BuildOptions& options) {
@@ -387,7 +421,8 @@ BuildReport build(const BuildOptions& options) {
     auto old = nlohmann::json::parse(before, nullptr, false);
     auto now = nlohmann::json::parse(manifestFor(0), nullptr, false);
     if (!old.is_discarded() && old.contains("parameters") && old["parameters"].is_object()) {
-      const int oldTileDepth = old["parameters"].value("tile_depth", 0);
+      const auto& oldTile = old["parameters"]["tile_depth"];
+      const int oldTileDepth = oldTile.is_number_integer() ? oldTile.get<int>() : 0;
       old["parameters"].erase("tile_depth");
       now["parameters"].erase("tile_depth");
       if (old == now) {
@@ -398,13 +433,13 @@ BuildReport build(const BuildOptions& options) {
   }
   if (scanEntry && scanEntry->size() >= 9) {
     const auto& e = *scanEntry;
-    scan.triangles = std::stoull(e[1]);
-    scan.skipped = std::stoull(e[2]);
+    scan.triangles = journalCount(e[1], work.journal());
+    scan.skipped = journalCount(e[2], work.journal());
     for (int a = 0; a < 3; ++a) {
       scan.bounds.min[a] = parseExactDouble(e[3 + a], work.journal());
       scan.bounds.max[a] = parseExactDouble(e[6 + a], work.journal());
     }
-    for (size_t i = 9; i < e.size(); ++i) badInputs.push_back({std::stoull(e[i]), "left out (see the first run's report)"});
+    for (size_t i = 9; i < e.size(); ++i) badInputs.push_back({journalCount(e[i], work.journal()), "left out (see the first run's report)"});
   } else {
     progress.beginStage("scan", options.inputs.size(), "files");
     scan = scanScene(options.inputs, read, &progress, options.strict ? nullptr : &badInputs);
@@ -421,7 +456,7 @@ BuildReport build(const BuildOptions& options) {
   } else {
     transform = fitGrid(scan.bounds, depth, sceneName);
   }
-  if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads);
+  if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid);
   if (tileDepth < kMinDepth || tileDepth > depth)
     throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": must lie in [" + std::to_string(kMinDepth) + ", " +
                                       std::to_string(depth) + "] (the grid's depth)");
@@ -452,18 +487,24 @@ BuildReport build(const BuildOptions& options) {
   // Stage 2: partition the triangles into bins, unless the bins are there
   // and match the journal.
   const BinBy binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile;
-  bool binsReady = false;
+  std::optional<TriangleBins> bins;
   if (const auto* e = findEntry("partition"); e && e->size() >= 5) {
     std::error_code error;
-    binsReady = std::filesystem::exists(work.binIndex(), error) && std::filesystem::exists(work.bins(), error) &&
-                std::filesystem::file_size(work.bins(), error) == std::stoull((*e)[3]) &&
-                fileChecksum(work.binIndex()) == parseHex64((*e)[4], work.journal());
-    report.binnedTriangles = std::stoull((*e)[1]);
+    if (std::filesystem::file_size(work.bins(), error) == journalCount((*e)[3], work.journal()) && !error) {
+      try {
+        bins.emplace(work.bins());
+        if (bins->indexChecksum() != parseHex64((*e)[4], work.journal())) bins.reset();
+        else bins->verify();  // every extent, before any tile trusts it
+      } catch (const Error&) {
+        bins.reset();  // damaged: partition again
+      }
+    }
+    report.binnedTriangles = journalCount((*e)[1], work.journal());
   }
-  if (!binsReady) {
+  if (!bins) {
     checkFreeSpace(work.root(), uint64_t(double(scan.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
     progress.beginStage("partition", scan.triangles, "triangles");
-    TrianglePartitioner partitioner(grid, transform, binBy, work.bins(), work.binIndex(), budget / 4);
+    TrianglePartitioner partitioner(grid, transform, binBy, work.bins(), budget / 4);
     std::vector<Triangle> batch;
     for (const std::string& path : goodInputs) {
       auto stream = openTriangleStream(path, read);
@@ -480,16 +521,16 @@ BuildReport build(const BuildOptions& options) {
                     hex64(summary.indexChecksum)});
     report.binnedTriangles = summary.records;
     progress.endStage();
+    bins.emplace(work.bins());
   }
-  const TriangleBins bins(work.bins(), work.binIndex());
 
   // Stage 3: the tiles. Each bin feeds its tile (or, for solid fill, every
   // tile of its column). Tiles the journal has, whose files check out, stay.
   std::vector<uint64_t> tiles;
   if (binBy == BinBy::Tile) {
-    tiles = bins.bins();
+    tiles = bins->bins();
   } else {
-    for (uint64_t column : bins.bins())
+    for (uint64_t column : bins->bins())
       for (int64_t tz = 0; tz < grid.tilesPerAxis(); ++tz)
         tiles.push_back(grid.tileIndex(int64_t(column / uint64_t(grid.tilesPerAxis())), int64_t(column % uint64_t(grid.tilesPerAxis())), tz));
     std::sort(tiles.begin(), tiles.end());
@@ -498,8 +539,9 @@ BuildReport build(const BuildOptions& options) {
   std::map<uint64_t, TileRecord> finished;
   for (const auto& e : journal.entries())
     if (e.size() == 7 && e[0] == "tile")
-      finished[parseHex64(e[1], work.journal())] = {std::stoull(e[2]), std::stoull(e[3]), parseHex64(e[4], work.journal()),
-                                                    std::stoull(e[5]), std::stoull(e[6])};
+      finished[parseHex64(e[1], work.journal())] = {journalCount(e[2], work.journal()), journalCount(e[3], work.journal()),
+                                                    parseHex64(e[4], work.journal()), journalCount(e[5], work.journal()),
+                                                    journalCount(e[6], work.journal())};
   std::vector<uint64_t> todo;
   for (uint64_t tile : tiles) {
     const auto it = finished.find(tile);
@@ -514,7 +556,7 @@ BuildReport build(const BuildOptions& options) {
   }
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
-  std::stable_sort(todo.begin(), todo.end(), [&](uint64_t a, uint64_t b) { return bins.triangles(binOf(a)) > bins.triangles(binOf(b)); });
+  std::stable_sort(todo.begin(), todo.end(), [&](uint64_t a, uint64_t b) { return bins->triangles(binOf(a)) > bins->triangles(binOf(b)); });
   checkFreeSpace(work.root(), 1u << 20, "building the tiles");
   progress.beginStage("tiles", tiles.size(), "tiles");
   progress.advance(report.tilesReused);
@@ -522,11 +564,12 @@ BuildReport build(const BuildOptions& options) {
   std::atomic<bool> failed{false};
   std::mutex finishedLock;
   VoxelizeStats totals;
-  onThreads(std::min<int>(threads, int(std::max<size_t>(1, todo.size()))), [&](int) {
+  report.tileThreads = std::min(tileThreads(tileDepth, budget, threads, fill == Fill::Solid), int(std::max<size_t>(1, todo.size())));
+  onThreads(report.tileThreads, [&](int) {
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
         const uint64_t tile = todo[i];
-        const TileOutcome outcome = buildTile(grid, tile, bins, binOf(tile), transform, mode, fill, work.tile(tile));
+        const TileOutcome outcome = buildTile(grid, tile, *bins, binOf(tile), transform, mode, fill, work.tile(tile));
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
         const bool countRays = binBy == BinBy::Tile || grid.tileCoord(tile).z == 0;
@@ -565,11 +608,9 @@ BuildReport build(const BuildOptions& options) {
     throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
                                                                         std::to_string(openRays) + " rays met it an odd number of times)"
                                                                   : ": no voxels (the mesh lies outside the grid)"));
-  if (tileFiles.size() > kMaxTiles)
-    throw Error(ErrorKind::Usage, std::to_string(tileFiles.size()) + " tiles hold voxels, the merge takes at most " + std::to_string(kMaxTiles) +
-                                      ": give a larger --tile-depth (or more --memory)");
 
   // Stage 4: merge the tiles level by level, then the levels above them.
+  work.clearLevels();  // what a killed merge left
   std::vector<std::string> tilePaths;
   for (const auto& t : tileFiles) tilePaths.push_back(t.path);
   // The merged levels, and per level a remapped copy of the tiles' level and its map.

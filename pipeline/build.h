@@ -44,6 +44,7 @@ struct BuildReport {
   uint64_t tilesReused = 0;    // found finished in the work directory
   uint64_t tilesBuilt = 0;     // built by this run (empty ones included)
   int tileDepth = 0;
+  int tileThreads = 0;         // tiles built at once
   uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)
   uint64_t peakResidentBytes = 0;
   uint64_t memoryBudget = 0;
@@ -60,7 +61,9 @@ uint64_t defaultMemoryBudget();
 // "512M", "2G", "1.5G", "1048576" -> bytes (K, M, G, T are powers of 1024).
 uint64_t parseByteSize(const std::string& text, const std::string& what);
 // The tile depth for a grid depth, a memory budget and thread count.
-int chooseTileDepth(int depth, uint64_t memoryBudget, int threads);
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = false);
+// How many tiles to build at once within the budget (at most `threads`).
+int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false);
 
 // The active voxels of an OpenVDB grid as a .svdag file (same world transform).
 // An empty gridName takes the file's first grid.

@@ -135,7 +135,7 @@ class MapWriter {
   }
   void flush() {
     if (window_.empty()) return;
-    if (base_ + window_.size() > entries_) throw Error(ErrorKind::Internal, "merge: a map entry beyond its tile's level");
+    if (base_ + window_.size() > entries_) throw Error(ErrorKind::Internal, file_->path() + ": merge: a map entry beyond its tile's level");
     writeAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4, offset_ + base_ * 4);
     window_ = {};
   }

@@ -44,8 +44,8 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
 }  // namespace
 
 TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
-                                         std::string binsPath, std::string indexPath, uint64_t bufferBytes)
-    : grid_(grid), transform_(transform), by_(by), indexPath_(std::move(indexPath)),
+                                         std::string binsPath, uint64_t bufferBytes)
+    : grid_(grid), transform_(transform), by_(by),
       bufferRecords_(std::max<size_t>(1024, bufferBytes / sizeof(Record))),
       bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {
   buffer_.reserve(bufferRecords_);
@@ -76,7 +76,9 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
 // One run: the buffer sorted by bin, each bin's triangles one extent.
 void TrianglePartitioner::flush() {
   if (buffer_.empty()) return;
-  std::stable_sort(buffer_.begin(), buffer_.end(), [](const Record& a, const Record& b) { return a.bin < b.bin; });
+  // In place: the order within a bin does not matter (voxels are a set), and
+  // a stable sort would allocate a second buffer.
+  std::sort(buffer_.begin(), buffer_.end(), [](const Record& a, const Record& b) { return a.bin < b.bin; });
   std::vector<Triangle> out;
   out.reserve(std::min<size_t>(buffer_.size(), 1 << 14));
   for (size_t i = 0; i < buffer_.size();) {
@@ -101,9 +103,9 @@ void TrianglePartitioner::flush() {
 
 PartitionSummary TrianglePartitioner::finish() {
   flush();
-  summary_.binBytes = bins_->written();
-  bins_->commit();
-  // Index: magic, extent count, the extents, then XXH3-64 of all before it.
+  // The index goes at the end of the same file (magic, extent count, the
+  // extents, XXH3-64 of the index, then the index's offset): the bins and
+  // their index are committed together, so they cannot disagree.
   std::vector<uint64_t> bins;
   for (size_t i = 0; i < extents_.size(); i += 4) bins.push_back(extents_[i]);
   std::sort(bins.begin(), bins.end());
@@ -114,43 +116,44 @@ PartitionSummary TrianglePartitioner::finish() {
   std::memcpy(index.data() + 8, &count, 8);
   std::memcpy(index.data() + 16, extents_.data(), extents_.size() * 8);
   summary_.indexChecksum = XXH3_64bits(index.data(), index.size());
-  AtomicFileWriter out(indexPath_);
-  out.write(index.data(), index.size());
-  out.write(&summary_.indexChecksum, 8);
-  out.commit();
+  const uint64_t indexOffset = bins_->written();
+  bins_->write(index.data(), index.size());
+  bins_->write(&summary_.indexChecksum, 8);
+  bins_->write(&indexOffset, 8);
+  summary_.binBytes = bins_->written();
+  bins_->commit();
   return summary_;
 }
 
-TriangleBins::TriangleBins(const std::string& binsPath, const std::string& indexPath) : binsPath_(binsPath) {
-  const int indexFd = ::open(indexPath.c_str(), O_RDONLY | O_CLOEXEC);
-  if (indexFd < 0) throwIoError(indexPath, "cannot open", errno);
-  std::vector<uint8_t> index;
-  uint8_t chunk[1 << 16];
-  for (;;) {
-    const ssize_t n = ::read(indexFd, chunk, sizeof chunk);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) {
-      const int err = errno;
-      ::close(indexFd);
-      throwIoError(indexPath, "read failed", err);
-    }
-    if (n == 0) break;
-    index.insert(index.end(), chunk, chunk + n);
-  }
-  ::close(indexFd);
-  auto corrupt = [&](const std::string& fault) { throw Error(ErrorKind::Format, indexPath + ": " + fault); };
-  if (index.size() < 24 || std::memcmp(index.data(), kIndexMagic, 8) != 0) corrupt("not a triangle bin index");
-  uint64_t count = 0, stored = 0;
-  std::memcpy(&count, index.data() + 8, 8);
-  if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32) corrupt("truncated or overlong index");
-  std::memcpy(&stored, index.data() + index.size() - 8, 8);
-  if (XXH3_64bits(index.data(), index.size() - 8) != stored) corrupt("checksum mismatch");
-
+TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
+  auto corrupt = [&](const std::string& fault) { throw Error(ErrorKind::Format, binsPath + ": " + fault); };
   fd_ = ::open(binsPath.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd_ < 0) throwIoError(binsPath, "cannot open", errno);
   struct stat st{};
   if (::fstat(fd_, &st) != 0) throwIoError(binsPath, "cannot stat", errno);
   const uint64_t fileBytes = uint64_t(st.st_size);
+  auto readAt = [&](void* data, size_t bytes, uint64_t offset) {
+    for (size_t done = 0; done < bytes;) {
+      const ssize_t n = ::pread(fd_, static_cast<char*>(data) + done, bytes - done, off_t(offset + done));
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) throwIoError(binsPath, "read failed at byte " + std::to_string(offset + done), errno);
+      if (n == 0) corrupt("truncated at byte " + std::to_string(offset + done));
+      done += size_t(n);
+    }
+  };
+  uint64_t indexOffset = 0;
+  if (fileBytes < 32) corrupt("too short to hold a bin index");
+  readAt(&indexOffset, 8, fileBytes - 8);
+  if (indexOffset > fileBytes - 32) corrupt("the bin index offset points outside the file");
+  std::vector<uint8_t> index(size_t(fileBytes - 8 - indexOffset));
+  readAt(index.data(), index.size(), indexOffset);
+  if (std::memcmp(index.data(), kIndexMagic, 8) != 0) corrupt("no bin index at byte " + std::to_string(indexOffset));
+  uint64_t count = 0, stored = 0;
+  std::memcpy(&count, index.data() + 8, 8);
+  if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32) corrupt("truncated or overlong bin index");
+  std::memcpy(&stored, index.data() + index.size() - 8, 8);
+  if (XXH3_64bits(index.data(), index.size() - 8) != stored) corrupt("bin index checksum mismatch");
+  indexChecksum_ = stored;
   struct Entry {
     uint64_t bin;
     Extent extent;
@@ -159,8 +162,8 @@ TriangleBins::TriangleBins(const std::string& binsPath, const std::string& index
   for (uint64_t i = 0; i < count; ++i) {
     uint64_t w[4];
     std::memcpy(w, index.data() + 16 + i * 32, 32);
-    if (w[2] == 0 || w[2] > fileBytes / kRecordBytes || w[1] > fileBytes - w[2] * kRecordBytes)
-      corrupt("extent " + std::to_string(i) + " lies outside " + binsPath);
+    if (w[2] == 0 || w[2] > indexOffset / kRecordBytes || w[1] > indexOffset - w[2] * kRecordBytes)
+      corrupt("extent " + std::to_string(i) + " lies outside the triangles");
     entries[i] = {w[0], {w[1], w[2], w[3]}};
   }
   std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.bin < b.bin; });
@@ -182,6 +185,10 @@ uint64_t TriangleBins::triangles(uint64_t bin) const {
   uint64_t n = 0;
   for (const Extent& e : extents_[size_t(it - binIds_.begin())]) n += e.triangles;
   return n;
+}
+
+void TriangleBins::verify() const {
+  for (uint64_t bin : binIds_) read(bin, [](std::span<const Triangle>) {});
 }
 
 void TriangleBins::read(uint64_t bin, const std::function<void(std::span<const Triangle>)>& use) const {

@@ -5,7 +5,7 @@
 // meets, so each tile sees every triangle that can set one of its voxels.
 //
 // On disk: one file of raw triangles (9 doubles each, world coordinates, as
-// read), written in runs as the buffer fills, and an index of extents
+// read), written in runs as the buffer fills, ending in an index of extents
 // (bin, offset, count, XXH3-64 of the extent) with a checksum of its own.
 #include <cstdint>
 #include <functional>
@@ -26,7 +26,7 @@ struct PartitionSummary {
   uint64_t triangles = 0;   // triangles added
   uint64_t records = 0;     // triangles written (a triangle is written once per bin it meets)
   uint64_t bins = 0;        // bins that hold a triangle
-  uint64_t binBytes = 0;
+  uint64_t binBytes = 0;      // the file's size
   uint64_t indexChecksum = 0;
 };
 
@@ -35,11 +35,11 @@ class AtomicFileWriter;
 class TrianglePartitioner {
  public:
   TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by, std::string binsPath,
-                      std::string indexPath, uint64_t bufferBytes);
+                      uint64_t bufferBytes);
   ~TrianglePartitioner();
 
   void add(std::span<const Triangle> triangles);
-  // Writes the last run and the index; both files appear only now.
+  // Writes the last run and the index; the file appears only now.
   PartitionSummary finish();
 
  private:
@@ -52,7 +52,6 @@ class TrianglePartitioner {
   TileGrid grid_;
   WorldTransform transform_;
   BinBy by_;
-  std::string indexPath_;
   size_t bufferRecords_;
   std::vector<Record> buffer_;
   std::vector<uint64_t> extents_;  // bin, offset, count, checksum: four words each
@@ -63,8 +62,8 @@ class TrianglePartitioner {
 // The bins of a finished partition, read by the tile builds (thread-safe).
 class TriangleBins {
  public:
-  // Validates the index (its checksum, and extents that fit in the bins file).
-  TriangleBins(const std::string& binsPath, const std::string& indexPath);
+  // Validates the index (its checksum, and extents that fit in the file).
+  explicit TriangleBins(const std::string& binsPath);
   ~TriangleBins();
   TriangleBins(const TriangleBins&) = delete;
   TriangleBins& operator=(const TriangleBins&) = delete;
@@ -72,6 +71,10 @@ class TriangleBins {
   // Bins that hold a triangle, ascending.
   std::vector<uint64_t> bins() const;
   uint64_t triangles(uint64_t bin) const;
+  uint64_t indexChecksum() const { return indexChecksum_; }
+  // Reads every extent and checks its checksum (what a resumed build does
+  // before it trusts bins an earlier run wrote); throws like read().
+  void verify() const;
 
   // Calls `use` with the bin's triangles in batches; verifies each extent's
   // checksum before it is used, and throws Error(Format) naming the file and
@@ -84,6 +87,7 @@ class TriangleBins {
   };
   std::string binsPath_;
   int fd_ = -1;
+  uint64_t indexChecksum_ = 0;
   std::vector<uint64_t> binIds_;              // ascending
   std::vector<std::vector<Extent>> extents_;  // per entry of binIds_
 };

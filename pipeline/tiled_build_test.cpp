@@ -170,6 +170,13 @@ TEST_F(TiledBuild, ResumeKeepsGoodTilesAndRebuildsCorruptOnes) {
   }
   fs::remove(tiles[1]);
   fs::remove(o.output);
+  // The bins are kept with --keep-work; one flipped triangle byte must send
+  // the rerun back to partitioning, not into a tile.
+  {
+    std::fstream f(o.workDir + "/bins/triangles.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(1000);
+    f.put('\x5a');
+  }
   const BuildReport second = build(o);
   EXPECT_EQ(bytesOf(o.output), expected);
   EXPECT_EQ(second.tilesBuilt, 2u) << "all but the two damaged tiles are kept";
@@ -248,6 +255,12 @@ TEST(BuildSizes, ParseByteSizeAndTileDepth) {
   EXPECT_EQ(chooseTileDepth(12, uint64_t{12} << 30, 2), 9);  // at least 512 tiles' worth of grid
   EXPECT_LE(chooseTileDepth(16, uint64_t{512} << 20, 2), 11);
   EXPECT_GE(chooseTileDepth(21, uint64_t{64} << 20, 2), 15);  // never more than 8^6 tiles
+  // Solid tiles can be full: smaller ones, and fewer at once when forced large.
+  EXPECT_EQ(chooseTileDepth(14, uint64_t{512} << 20, 2, false), 10);
+  EXPECT_EQ(chooseTileDepth(14, uint64_t{512} << 20, 2, true), 9);  // 2^21 full bricks: 128 MiB, the share
+  EXPECT_EQ(chooseTileDepth(16, uint64_t{512} << 20, 2, true), 9);  // 8^7 tiles at most
+  EXPECT_EQ(tileThreads(10, uint64_t{512} << 20, 2, false), 2);
+  EXPECT_EQ(tileThreads(12, uint64_t{512} << 20, 2, false), 1);  // 800 MB worst case: one at a time
 }
 
 }  // namespace svodag

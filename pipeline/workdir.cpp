@@ -56,6 +56,14 @@ void WorkDir::removeArtifacts() const {
   }
 }
 
+void WorkDir::clearLevels() const {
+  std::error_code error;
+  fs::remove_all(root_ + "/levels", error);
+  if (error) throw Error(ErrorKind::Io, root_ + "/levels: cannot remove: " + error.message());
+  fs::create_directories(root_ + "/levels", error);
+  if (error) throw Error(ErrorKind::Io, root_ + "/levels: cannot create: " + error.message());
+}
+
 std::string hex64(uint64_t value) {
   char text[17];
   std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(value));
@@ -119,8 +127,12 @@ void Journal::append(const std::vector<std::string>& fields) {
   // One write() of the whole line with O_APPEND: lines never interleave.
   const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (fd < 0) throwIoError(path_, "cannot open the journal", errno);
+  const off_t before = ::lseek(fd, 0, SEEK_END);
   const ssize_t n = ::write(fd, line.data(), line.size());
   const int err = errno;
+  // A short write (a full disk) must not leave a fragment that would end
+  // the journal before the lines appended after it.
+  if (n != ssize_t(line.size()) && before >= 0 && ::ftruncate(fd, before) != 0) {}
   ::close(fd);
   if (n != ssize_t(line.size())) throwIoError(path_, "cannot append to the journal", n < 0 ? err : ENOSPC);
   entries_.push_back(fields);

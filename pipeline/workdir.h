@@ -24,12 +24,13 @@ class WorkDir {
   std::string manifest() const { return root_ + "/manifest.json"; }
   std::string journal() const { return root_ + "/journal"; }
   std::string bins() const { return root_ + "/bins/triangles.bin"; }
-  std::string binIndex() const { return root_ + "/bins/index.bin"; }
   std::string tile(uint64_t index) const;
   std::string level(int globalLevel) const;
 
   // Removes the bins, tiles and merged levels; the manifest and journal stay.
   void removeArtifacts() const;
+  // Empties levels/: merged levels and scratch files are never reused.
+  void clearLevels() const;
 
  private:
   std::string root_;

@@ -60,7 +60,14 @@ done
 run triangles "$top/data/bunny.ply" 16 "$memory"
 for mesh in "${meshes[@]}"; do run triangles "$mesh" 16 "$memory"; done
 # Depth grows on the bunny.
-for d in "${depths[@]}"; do run depth "$top/data/bunny.ply" "$d" "$memory"; done
+for d in "${depths[@]}"; do
+  if [ "$d" = 16 ]; then  # the same build as the first of the triangle sweep
+    awk -F'\t' -v OFS='\t' '$1 == "triangles" && $2 == "bunny.ply" { $1 = "depth"; print }' "$results" >>"$results.d16"
+    cat "$results.d16" >>"$results" && rm -f "$results.d16"
+    continue
+  fi
+  run depth "$top/data/bunny.ply" "$d" "$memory"
+done
 # The end-to-end goal: bunny at depth 12 and 13, default memory.
 run bunny "$top/data/bunny.ply" 12 default
 run bunny "$top/data/bunny.ply" 13 default

@@ -19,6 +19,16 @@ namespace {
 constexpr uint64_t kVertexBytes = sizeof(Point3);
 constexpr uint64_t kMinimumCapacity = 1024;
 
+// The process's file-backed resident pages (/proc/self/statm, third field),
+// in bytes: the mapped vertex file, mapped inputs and shared libraries.
+uint64_t sharedResidentBytes() {
+  std::ifstream statm("/proc/self/statm");
+  uint64_t size = 0, resident = 0, shared = 0;
+  if (!(statm >> size >> resident >> shared)) return 0;
+  static const uint64_t page = uint64_t(::sysconf(_SC_PAGESIZE));
+  return shared * page;
+}
+
 }  // namespace
 
 VertexStore::VertexStore(uint64_t memoryBudget, std::string temporaryDirectory)
@@ -66,6 +76,7 @@ void VertexStore::spillTo(uint64_t capacity) {
   // Unlinked at once: the open descriptor keeps the storage, and nothing is
   // left behind however the process ends.
   ::unlink(name.c_str());
+  sharedBaseline_ = sharedResidentBytes();
   const Point3* old = data_;
   data_ = nullptr;
   const uint64_t oldCapacity = capacity_;
@@ -83,15 +94,12 @@ void VertexStore::spillTo(uint64_t capacity) {
   heap_.reset();
 }
 
-// The process's file-backed resident pages (/proc/self/statm, third field:
-// shared pages, which is what the mapped vertex file and mapped inputs are).
+// What the store added to the file-backed resident pages since it spilled
+// (the libraries were there before) is held to the budget.
 void VertexStore::limitResident() const {
   touches_ = 0;
-  std::ifstream statm("/proc/self/statm");
-  uint64_t size = 0, resident = 0, shared = 0;
-  if (!(statm >> size >> resident >> shared)) return;
-  static const uint64_t page = uint64_t(::sysconf(_SC_PAGESIZE));
-  if (shared * page > budget_) ::madvise(data_, capacity_ * kVertexBytes, MADV_DONTNEED);
+  const uint64_t shared = sharedResidentBytes();
+  if (shared > sharedBaseline_ + budget_) ::madvise(data_, capacity_ * kVertexBytes, MADV_DONTNEED);
 }
 
 void VertexStore::mapCapacity(uint64_t capacity) {

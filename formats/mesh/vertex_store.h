@@ -48,6 +48,7 @@ class VertexStore {
 
   static constexpr uint64_t kTouchesPerCheck = uint64_t{1} << 16;
   mutable uint64_t touches_ = 0;
+  uint64_t sharedBaseline_ = 0;  // file-backed resident bytes when the store spilled
   uint64_t budget_;
   std::string temporaryDirectory_;
   std::unique_ptr<Point3[]> heap_;
