@@ -1,5 +1,6 @@
 #include "pipeline/build.h"
 
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
@@ -287,6 +288,19 @@ uint64_t filesBytes(const std::vector<std::string>& paths) {
   return total;
 }
 
+// The files a build holds open at once, whatever the number of tiles: the
+// work directory's lock, the journal, the bins, an input and its vertex
+// file, the output or a merged level, two scratch files, and one tile per
+// thread; the standard streams and a margin for the libraries.
+void checkOpenFileLimit(int threads) {
+  struct rlimit limit{};
+  if (::getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return;
+  const uint64_t needed = 3 + 8 + uint64_t(threads) + 8;
+  if (limit.rlim_cur < needed)
+    throw Error(ErrorKind::Usage, "the build needs up to " + std::to_string(needed) + " open files on " + std::to_string(threads) +
+                                      " threads, and ulimit -n is " + std::to_string(limit.rlim_cur) + ": raise it or give fewer --threads");
+}
+
 // The journal's finished tiles: index -> (voxels, bytes, checksum, svo nodes).
 struct TileRecord {
   uint64_t voxels = 0, bytes = 0, checksum = 0, svoNodes = 0, openRays = 0;
@@ -375,6 +389,7 @@ BuildReport build(const BuildOptions& options) {
   Progress progress(parseProgressFormat(options.progress));
   const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   const uint64_t budget = options.memoryBudget > 0 ? options.memoryBudget : defaultMemoryBudget();
+  checkOpenFileLimit(threads);
   ReadOptions read;
   read.skipBad = options.skipBad;
   read.vertexMemoryBudget = budget / 4;

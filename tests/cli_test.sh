@@ -134,4 +134,8 @@ PY
 # Open files do not grow with the number of tiles: 4096 tiles under ulimit -n 32
 (ulimit -n 32; "$svodag" build "$mesh" -o "$work/files.svdag" --depth 9 --tile-depth 3 2>"$work/err") || fail "ulimit -n 32: $(cat "$work/err")"
 "$svodag" verify "$work/files.svdag" >/dev/null || fail "verify after many tiles"
+set +e
+(ulimit -n 12; "$svodag" build "$mesh" -o "$work/few.svdag" --depth 6 --threads 2 2>"$work/err"); code=$?
+set -e
+[ $code -eq 2 ] && grep -q "ulimit -n is 12" "$work/err" || fail "ulimit -n 12: exit $code, $(cat "$work/err")"
 echo "cli_test: all checks passed"
