@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <memory>
 #include <vector>
 
 #include "core/error.h"
@@ -21,30 +22,33 @@ void throwIoError(const std::string& where, const std::string& action, int err, 
   throw Error(ErrorKind::Io, message);
 }
 
-uint64_t fileChecksum(const std::string& path) {
+uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throwIoError(path, "cannot open", errno);
-  XXH3_state_t* state = XXH3_createState();
-  XXH3_64bits_reset(state);
   std::vector<char> buffer(size_t{1} << 20);
   uint64_t offset = 0;
-  for (;;) {
-    const ssize_t n = ::read(fd, buffer.data(), buffer.size());
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) {
-      const int err = errno;
-      ::close(fd);
-      XXH3_freeState(state);
-      throwIoError(path, "read failed at byte " + std::to_string(offset), err);
+  try {
+    for (;;) {
+      const ssize_t n = ::read(fd, buffer.data(), buffer.size());
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) throwIoError(path, "read failed at byte " + std::to_string(offset), errno);
+      if (n == 0) break;
+      use(buffer.data(), size_t(n));
+      offset += uint64_t(n);
     }
-    if (n == 0) break;
-    XXH3_64bits_update(state, buffer.data(), size_t(n));
-    offset += uint64_t(n);
+  } catch (...) {
+    ::close(fd);
+    throw;
   }
   ::close(fd);
-  const uint64_t sum = XXH3_64bits_digest(state);
-  XXH3_freeState(state);
-  return sum;
+  return offset;
+}
+
+uint64_t fileChecksum(const std::string& path) {
+  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
+  XXH3_64bits_reset(state.get());
+  readFileInChunks(path, [&](const char* data, size_t bytes) { XXH3_64bits_update(state.get(), data, bytes); });
+  return XXH3_64bits_digest(state.get());
 }
 
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {

@@ -4,6 +4,7 @@
 // the target only by commit(). Without commit() (an error, an exception) the
 // temporary file is removed and the target is untouched.
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <string_view>
 
@@ -15,7 +16,11 @@ namespace svodag {
 [[noreturn]] void throwIoError(const std::string& where, const std::string& action, int err,
                                std::string_view whenDiskFull = "the disk is full");
 
-// XXH3-64 of a whole file, read in 1 MiB chunks.
+// Reads a whole file front to back in 1 MiB chunks, calling `use` on each;
+// returns the bytes read. Errors name the file and the byte.
+uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use);
+
+// XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);
 
 // Removes the temporary files that writers killed mid-write left in

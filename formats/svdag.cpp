@@ -303,7 +303,6 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
   AtomicFileWriter out(path, write.flushToDisk);
   out.write(&header, sizeof header);
   out.write(table.data(), table.size() * sizeof(SectionEntry));
-  std::vector<char> buffer;
   for (size_t i = 0; i < table.size(); ++i) {
     out.padTo(table[i].offset);
     if (i == levels.size()) {
@@ -311,23 +310,7 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
     } else if (levels[i].file.empty()) {
       out.write(levels[i].bytes.data(), levels[i].bytes.size());
     } else {
-      buffer.resize(size_t{1} << 20);
-      const int fd = ::open(levels[i].file.c_str(), O_RDONLY | O_CLOEXEC);
-      if (fd < 0) throwIoError(levels[i].file, "cannot open", errno);
-      uint64_t copied = 0;
-      for (;;) {
-        const ssize_t n = ::read(fd, buffer.data(), buffer.size());
-        if (n < 0 && errno == EINTR) continue;
-        if (n < 0) {
-          const int err = errno;
-          ::close(fd);
-          throwIoError(levels[i].file, "read failed at byte " + std::to_string(copied), err);
-        }
-        if (n == 0) break;
-        out.write(buffer.data(), size_t(n));
-        copied += uint64_t(n);
-      }
-      ::close(fd);
+      const uint64_t copied = readFileInChunks(levels[i].file, [&](const char* data, size_t bytes) { out.write(data, bytes); });
       if (copied != table[i].length) throw Error(ErrorKind::Io, levels[i].file + ": changed while it was copied");
     }
     if (write.afterSection) write.afterSection();

@@ -99,6 +99,16 @@ SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& r
   return scan;
 }
 
+// The grid for the scene's bounds: --depth fits it to the largest extent,
+// --voxel-size takes the smallest depth that holds the bounds (and sets `depth`).
+WorldTransform sceneGrid(const Bounds& bounds, const BuildOptions& options, const std::string& sceneName, int& depth) {
+  if (options.voxelSize > 0) {
+    depth = depthForVoxelSize(bounds, options.voxelSize, sceneName);
+    return {bounds.min, options.voxelSize};
+  }
+  return fitGrid(bounds, depth, sceneName);
+}
+
 // Pass 2: every batch split between the threads' voxelizers.
 VoxelSet voxelizeScene(const std::vector<std::string>& inputs, const ReadOptions& read, const WorldTransform& transform,
                        int depth, VoxelMode mode, Fill fill, int threads, VoxelizeStats& stats) {
@@ -173,13 +183,7 @@ BuildReport buildInMemory(const BuildOptions& options) {
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
   const SceneScan scan = scanScene(options.inputs, read);
   int depth = options.depth;
-  WorldTransform transform;
-  if (options.voxelSize > 0) {
-    depth = depthForVoxelSize(scan.bounds, options.voxelSize, sceneName);
-    transform = {scan.bounds.min, options.voxelSize};
-  } else {
-    transform = fitGrid(scan.bounds, depth, sceneName);
-  }
+  const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
 
   VoxelizeStats voxelizeStats;
   const VoxelSet voxels = voxelizeScene(options.inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
@@ -464,13 +468,7 @@ BuildReport build(const BuildOptions& options) {
     if (std::none_of(badInputs.begin(), badInputs.end(), [&](const auto& b) { return b.first == i; })) goodInputs.push_back(options.inputs[i]);
   for (const auto& b : badInputs) report.skippedInputs.push_back(b.second);
 
-  WorldTransform transform;
-  if (options.voxelSize > 0) {
-    depth = depthForVoxelSize(scan.bounds, options.voxelSize, sceneName);
-    transform = {scan.bounds.min, options.voxelSize};
-  } else {
-    transform = fitGrid(scan.bounds, depth, sceneName);
-  }
+  const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
   if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid);
   if (tileDepth < kMinDepth || tileDepth > depth)
     throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": must lie in [" + std::to_string(kMinDepth) + ", " +

@@ -45,23 +45,20 @@ def main():
     bunny = [r for r in rows if r["sweep"] == "bunny"]
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    if tri:
-        ax = axes[0]
-        x = [r["triangles"] for r in tri]
-        ax.plot(x, [r["seconds"] * 1e9 / r["voxels"] for r in tri], "o-", label="ns per voxel")
-        ax.plot(x, [r["maxrss"] / 1e7 for r in tri], "s-", label="peak RSS (10 MB)")
-        ax.set_xscale("log")
-        ax.set_xlabel("triangles (depth 16)")
-        ax.set_title("more triangles, same grid")
+
+    def panel(ax, rows, x, xlabel, title, log):
+        if not rows:
+            return
+        ax.plot(x, [r["seconds"] * 1e9 / r["voxels"] for r in rows], "o-", label="ns per voxel")
+        ax.plot(x, [r["maxrss"] / 1e7 for r in rows], "s-", label="peak RSS (10 MB)")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_title(title)
         ax.legend()
-    if dep:
-        ax = axes[1]
-        x = [r["depth"] for r in dep]
-        ax.plot(x, [r["seconds"] * 1e9 / r["voxels"] for r in dep], "o-", label="ns per voxel")
-        ax.plot(x, [r["maxrss"] / 1e7 for r in dep], "s-", label="peak RSS (10 MB)")
-        ax.set_xlabel("depth (bunny, 75 k triangles)")
-        ax.set_title("finer grid, same mesh")
-        ax.legend()
+
+    panel(axes[0], tri, [r["triangles"] for r in tri], "triangles (depth 16)", "more triangles, same grid", True)
+    panel(axes[1], dep, [r["depth"] for r in dep], "depth (bunny, 75 k triangles)", "finer grid, same mesh", False)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
 
