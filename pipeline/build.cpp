@@ -617,6 +617,14 @@ BuildReport build(const BuildOptions& options) {
     if (r.voxels > 0) tileFiles.push_back({tile, work.tile(tile)});
   }
   report.tiles = tileFiles.size();
+  // The octree's nodes above the tiles: the tiles' distinct ancestors.
+  std::vector<uint64_t> ancestors;
+  for (const auto& t : tileFiles) ancestors.push_back(t.tile);
+  for (int g = grid.tileLevels() - 1; g >= 0; --g) {
+    for (uint64_t& key : ancestors) key >>= 3;
+    ancestors.erase(std::unique(ancestors.begin(), ancestors.end()), ancestors.end());
+    report.svoNodes += ancestors.size();
+  }
   if (tileFiles.empty())
     throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
                                                                         std::to_string(openRays) + " rays met it an odd number of times)"

@@ -77,7 +77,7 @@ class TiledBuild : public ::testing::Test {
   void expectSameBytesEveryTiling(BuildOptions o, const std::string& name) {
     const std::string reference = scratch(name + "-memory.svdag");
     o.output = reference;
-    buildInMemory(o);
+    const BuildReport memory = buildInMemory(o);
     const auto expected = bytesOf(reference);
     ASSERT_FALSE(expected.empty());
     for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
@@ -88,6 +88,9 @@ class TiledBuild : public ::testing::Test {
         t.output = scratch(name + "-tiled-" + std::to_string(tileDepth) + "-" + std::to_string(threads) + ".svdag");
         const BuildReport r = build(t);
         EXPECT_EQ(r.tileDepth, tileDepth);
+        EXPECT_EQ(r.voxels, memory.voxels);
+        EXPECT_EQ(r.svoNodes, memory.svoNodes) << "the octree's nodes, above the tiles included";
+        EXPECT_EQ(r.dagNodes, memory.dagNodes);
         EXPECT_EQ(bytesOf(t.output), expected) << name << ": tile depth " << tileDepth << ", " << threads << " threads";
         const SvdagFile file = SvdagFile::open(t.output);  // full validation
         EXPECT_EQ(findMinimalityFault(file.contents().dag), "");

@@ -73,4 +73,6 @@ run bunny "$top/data/bunny.ply" 12 default
 run bunny "$top/data/bunny.ply" 13 default
 
 /usr/bin/python3 "$here/report.py" "$results" "$top/docs/scaling.png" >"$top/docs/scaling.md"
+# The reading of the figures is written by hand for the run it describes.
+cat "$here/notes.md" >>"$top/docs/scaling.md"
 echo "wrote docs/scaling.md and docs/scaling.png" >&2
