@@ -25,8 +25,9 @@ class BrickMap {
 
   void set(int64_t x, int64_t y, int64_t z) { setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})); }
 
-  // The voxel with this Morton key.
-  void setKey(uint64_t key) {
+  // The voxel with this Morton key. Inlined into the voxelizers' inner
+  // loops (the compiler would not on its own); evicting is the cold path.
+  [[gnu::always_inline]] void setKey(uint64_t key) {
     const uint64_t brick = brickKeyOfVoxel(key);
     // Low key bits interleave x, y and z: nearby bricks use different lines.
     Brick& line = cache_[brick & (kCacheLines - 1)];
@@ -51,7 +52,7 @@ class BrickMap {
   static constexpr uint64_t kEmpty = ~uint64_t{0};  // not a brick key: keys use at most 57 bits
   static constexpr size_t kCacheLines = 4096;
 
-  void evict(const Brick& brick) {
+  [[gnu::noinline, gnu::cold]] void evict(const Brick& brick) {
     log_.push_back(brick);
     if (log_.size() >= nextCompaction_) {
       compact();

@@ -277,6 +277,10 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
   }
 }
 
+// Two builds of the hot loop, picked when the library loads: SSE4.1 rounds
+// (ceil, floor) in one instruction where SSE2 needs eight. No FMA: the same
+// operations, so the same results, on every machine.
+__attribute__((target_clones("default", "arch=x86-64-v2")))
 void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // `range` bounds the error estimates; `loop` (range within the window) bounds
   // the cells visited, so a window changes which cells are visited, never how
@@ -579,18 +583,43 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
     }
     set = first.finish();
   } else {
-    // Each share sorts its own bricks (in parallel); then merge the runs and
-    // OR the duplicates.
+    // Each share sorts its own bricks (in parallel); then the sorted runs are
+    // merged, duplicates ORed, in parallel too: each thread takes one range
+    // of keys (split at quantiles of the largest run) from every run.
     std::vector<VoxelSet> parts(shares.size());
-    onThreads(int(shares.size()), [&](int i) { parts[i] = shares[i].finish(); });
-    set = std::move(parts[0]);
-    for (size_t i = 1; i < shares.size(); ++i) {
-      const VoxelSet more = std::move(parts[i]);
-      const size_t middle = set.bricks.size();
-      set.bricks.insert(set.bricks.end(), more.bricks.begin(), more.bricks.end());
-      std::inplace_merge(set.bricks.begin(), set.bricks.begin() + middle, set.bricks.end(),
-                         [](const Brick& a, const Brick& b) { return a.key < b.key; });
-      mergeEqualNeighbours(set.bricks);
+    const int threads = int(shares.size());
+    onThreads(threads, [&](int i) { parts[i] = shares[i].finish(); });
+    set.depth = first.depth_;
+    size_t largest = 0;
+    for (size_t i = 1; i < parts.size(); ++i)
+      if (parts[i].bricks.size() > parts[largest].bricks.size()) largest = i;
+    std::vector<uint64_t> splits = {0};
+    for (int j = 1; j < threads; ++j) {
+      const auto& runs = parts[largest].bricks;
+      splits.push_back(runs.empty() ? ~uint64_t{0} : runs[runs.size() * size_t(j) / size_t(threads)].key);
+    }
+    splits.push_back(~uint64_t{0});
+    auto byKey = [](const Brick& b, uint64_t key) { return b.key < key; };
+    std::vector<std::vector<Brick>> ranges(static_cast<size_t>(threads));
+    onThreads(threads, [&](int j) {
+      std::vector<Brick>& out = ranges[size_t(j)];
+      for (const VoxelSet& part : parts) {
+        const auto begin = std::lower_bound(part.bricks.begin(), part.bricks.end(), splits[size_t(j)], byKey);
+        const auto end = j + 1 == threads ? part.bricks.end() : std::lower_bound(begin, part.bricks.end(), splits[size_t(j) + 1], byKey);
+        const size_t middle = out.size();
+        out.insert(out.end(), begin, end);
+        std::inplace_merge(out.begin(), out.begin() + std::ptrdiff_t(middle), out.end(),
+                           [](const Brick& a, const Brick& b) { return a.key < b.key; });
+      }
+      mergeEqualNeighbours(out);
+    });
+    parts.clear();
+    size_t total = 0;
+    for (const auto& r : ranges) total += r.size();
+    set.bricks.reserve(total);
+    for (auto& r : ranges) {
+      set.bricks.insert(set.bricks.end(), r.begin(), r.end());
+      r = {};
     }
   }
   if (total) {
