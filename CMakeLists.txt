@@ -21,12 +21,14 @@ find_package(OpenVDB REQUIRED COMPONENTS openvdb)
 find_package(GTest REQUIRED)
 find_package(draco REQUIRED)
 find_package(CGAL REQUIRED)
+find_package(OpenImageIO REQUIRED)
 find_library(XXHASH_LIBRARY xxhash REQUIRED)
 
 # Folders in dependency order: each one only uses the ones above it.
 add_subdirectory(core)        # svodag::core     voxel coordinates, voxel sets, the DAG in memory
 add_subdirectory(formats)     # svodag::formats  bytes on disk: meshes, .svdag, SVO encodings, OpenVDB
 add_subdirectory(pipeline)    # svodag::pipeline voxelize, octree, reduce, build driver
+add_subdirectory(render)      # svodag::render   ray traversal of the DAG, pictures
 add_subdirectory(apps)        # the svodag command line
 
 enable_testing()

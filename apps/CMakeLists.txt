@@ -1,2 +1,2 @@
 add_executable(svodag svodag.cpp)
-target_link_libraries(svodag PRIVATE svodag::pipeline svodag::formats CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(svodag PRIVATE svodag::pipeline svodag::render svodag::formats CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -15,6 +15,7 @@
 #include "formats/svdag.h"
 #include "formats/vdb.h"
 #include "pipeline/build.h"
+#include "render/render.h"
 
 using namespace svodag;
 
@@ -74,6 +75,20 @@ int runImportVdb(const std::string& in, const std::string& out, const std::strin
   refuseToReplace(out, force);
   const uint64_t voxels = importVdbToSvdag(in, out, gridName);
   std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());
+  return 0;
+}
+
+int runRender(const std::string& in, const std::string& out, const RenderOptions& options, bool force) {
+  refuseToReplace(out, force);
+  const SvdagFile file = SvdagFile::open(in);
+  RenderStats stats;
+  const Image image = renderDag(file.contents().dag, options, &stats);
+  writeImage(image, out);
+  // Only primary rays are traced: shadows and ambient occlusion are not asked for.
+  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit), shadow 0 rays, %.1f Mrays/s, %.2f cubes per ray\n", out.c_str(),
+               options.width, options.height, static_cast<unsigned long long>(stats.primaryRays),
+               static_cast<unsigned long long>(stats.hits), double(stats.primaryRays) / stats.seconds / 1e6,
+               double(stats.steps) / double(std::max<uint64_t>(1, stats.primaryRays)));
   return 0;
 }
 
@@ -182,6 +197,16 @@ int main(int argc, char** argv) {
   importCmd->add_option("-o,--output", out, "the .svdag file")->required();
   importCmd->add_option("--grid", gridName, "the grid to take (default: the first)");
   importCmd->add_flag("-f,--force", force, "replace the output if it exists");
+  RenderOptions render;
+  auto* renderCmd = app.add_subcommand("render", "a picture of a .svdag file: primary rays, Lambert shading, framed to fit");
+  renderCmd->add_option("input", in, "the .svdag file")->required();
+  renderCmd->add_option("-o,--output", out, "the image (.png, .exr, .jpg, ... by OpenImageIO)")->required();
+  renderCmd->add_option("--width", render.width, "pixels (default 1024)");
+  renderCmd->add_option("--height", render.height, "pixels (default 1024)");
+  renderCmd->add_option("--azimuth", render.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
+  renderCmd->add_option("--elevation", render.elevationDegrees, "camera elevation in degrees (default 20)");
+  renderCmd->add_option("-t,--threads", render.threads, "threads (default: one per core)");
+  renderCmd->add_flag("-f,--force", force, "replace the output if it exists");
   auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
   convertCmd->add_option("input", in, "the mesh")->required();
   convertCmd->add_option("-o,--output", out, "the .ply file")->required();
@@ -205,6 +230,7 @@ int main(int argc, char** argv) {
     if (*verifyCmd) return runVerify(path);
     if (*statsCmd) return runStats(path, json);
     if (*exportCmd) return runExportVdb(in, out, force);
+    if (*renderCmd) return runRender(in, out, render, force);
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {
       refuseToReplace(out, force);

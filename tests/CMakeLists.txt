@@ -19,8 +19,9 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
+  ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
 )
-target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
+target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::render svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)

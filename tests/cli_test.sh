@@ -138,4 +138,9 @@ set +e
 (ulimit -n 12; "$svodag" build "$mesh" -o "$work/few.svdag" --depth 6 --threads 2 2>"$work/err"); code=$?
 set -e
 [ $code -eq 2 ] && grep -q "ulimit -n is 12" "$work/err" || fail "ulimit -n 12: exit $code, $(cat "$work/err")"
+
+# render: a PNG of the file, only primary rays traced
+"$svodag" render "$work/a.svdag" -o "$work/a.png" --width 96 --height 64 2>"$work/err" || fail "render: $(cat "$work/err")"
+grep -q "96x64, primary 6144 rays" "$work/err" && grep -q "shadow 0 rays" "$work/err" || fail "render's ray counts: $(cat "$work/err")"
+[ "$(head -c 8 "$work/a.png" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "render did not write a PNG"
 echo "cli_test: all checks passed"
