@@ -13,37 +13,61 @@ namespace {
 
 // The deepest node on the way from the root to voxel `v`: either the voxel
 // is set (hit), or the cube of the first missing child is returned (its
-// corner and edge, in voxels).
+// corner and edge, in voxels). The path of the last lookup is kept, so the
+// next one descends only from the deepest node both voxels share: the ray
+// moves to a neighbour, and most steps start a level or two up.
 struct Lookup {
   bool set = false;
   std::array<int64_t, 3> cubeMin{};
   int64_t cubeSize = 1;
 };
 
-Lookup lookup(const DagView& dag, const std::array<int64_t, 3>& v) {
-  const int depth = dag.depth;
-  const int interiorLevels = depth - 2;
-  uint32_t ref = 0;  // word offset of the current node in its level
-  for (int l = 0; l < interiorLevels; ++l) {
-    const int shift = depth - 1 - l;  // the bit of each coordinate that picks the child
-    const int octant = int((v[0] >> shift) & 1) | int((v[1] >> shift) & 1) << 1 | int((v[2] >> shift) & 1) << 2;
-    const std::span<const uint32_t> words = dag.interior[size_t(l)];
-    const uint32_t mask = childMaskOf(words[ref]);
-    if (!(mask >> octant & 1)) {
-      Lookup out;
-      out.cubeSize = int64_t{1} << shift;
-      for (int a = 0; a < 3; ++a) out.cubeMin[a] = v[a] & ~(out.cubeSize - 1);
-      return out;
+class PathCache {
+ public:
+  explicit PathCache(const DagView& dag) : dag_(dag) {}
+
+  Lookup lookup(const std::array<int64_t, 3>& v) {
+    const int depth = dag_.depth;
+    const int interiorLevels = depth - 2;
+    // Levels whose node both the last voxel and this one lie in.
+    int level = 0;
+    if (valid_ > 0) {
+      const uint64_t diff = uint64_t(v[0] ^ last_[0]) | uint64_t(v[1] ^ last_[1]) | uint64_t(v[2] ^ last_[2]);
+      const int shared = diff == 0 ? depth : depth - int(std::bit_width(diff));
+      level = std::min(valid_, shared);
     }
-    ref = words[ref + 1 + uint32_t(std::popcount(mask & ((1u << octant) - 1)))];
+    last_ = v;
+    uint32_t ref = refs_[size_t(level)];
+    for (int l = level; l < interiorLevels; ++l) {
+      const int shift = depth - 1 - l;  // the bit of each coordinate that picks the child
+      const int octant = int((v[0] >> shift) & 1) | int((v[1] >> shift) & 1) << 1 | int((v[2] >> shift) & 1) << 2;
+      const std::span<const uint32_t> words = dag_.interior[size_t(l)];
+      const uint32_t mask = childMaskOf(words[ref]);
+      if (!(mask >> octant & 1)) {
+        valid_ = l;  // refs_[0..l] hold the path
+        Lookup out;
+        out.cubeSize = int64_t{1} << shift;
+        for (int a = 0; a < 3; ++a) out.cubeMin[a] = v[a] & ~(out.cubeSize - 1);
+        return out;
+      }
+      ref = words[ref + 1 + uint32_t(std::popcount(mask & ((1u << octant) - 1)))];
+      refs_[size_t(l) + 1] = ref;
+    }
+    valid_ = interiorLevels;
+    const uint64_t brick = dag_.leaves[ref];
+    const int bit = int(mortonEncode({uint32_t(v[0] & 3), uint32_t(v[1] & 3), uint32_t(v[2] & 3)}));
+    Lookup out;
+    out.set = brick >> bit & 1;
+    out.cubeMin = v;
+    return out;
   }
-  const uint64_t brick = dag.leaves[ref];
-  const int bit = int(mortonEncode({uint32_t(v[0] & 3), uint32_t(v[1] & 3), uint32_t(v[2] & 3)}));
-  Lookup out;
-  out.set = brick >> bit & 1;
-  out.cubeMin = v;
-  return out;
-}
+
+ private:
+  const DagView& dag_;
+  std::array<uint32_t, kMaxDepth> refs_{};  // refs_[l]: the node at level l on the last path (refs_[0] = root = 0)
+  int valid_ = 0;               // refs_[0..valid_] are the last path's
+  std::array<int64_t, 3> last_{};
+};
 
 }  // namespace
 
@@ -78,12 +102,13 @@ RayHit traceRay(const DagView& dag, const std::array<double, 3>& o, const std::a
   }
   int axis = enterAxis;
   double t = tEnter;
+  PathCache path(dag);
   // Each step moves one coordinate on by at least one cube: a ray crosses at
   // most 3 * 2^depth cubes; the bound only guards against a rounding loop.
   const uint64_t maxSteps = 4 * 3 * (uint64_t{1} << dag.depth);
   while (out.steps < maxSteps) {
     ++out.steps;
-    const Lookup cell = lookup(dag, v);
+    const Lookup cell = path.lookup(v);
     if (cell.set) {
       out.hit = true;
       out.t = t;
