@@ -51,6 +51,27 @@ uint64_t fileChecksum(const std::string& path) {
   return XXH3_64bits_digest(state.get());
 }
 
+void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset) {
+  auto* p = static_cast<uint8_t*>(data);
+  for (size_t done = 0; done < bytes;) {
+    const ssize_t n = ::pread(fd, p + done, bytes - done, off_t(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) throwIoError(path, "read failed at byte " + std::to_string(offset + done), errno);
+    if (n == 0) throw Error(ErrorKind::Format, path + ": truncated at byte " + std::to_string(offset + done));
+    done += size_t(n);
+  }
+}
+
+void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset) {
+  const auto* p = static_cast<const uint8_t*>(data);
+  for (size_t done = 0; done < bytes;) {
+    const ssize_t n = ::pwrite(fd, p + done, bytes - done, off_t(offset + done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throwIoError(path, "write failed at byte " + std::to_string(offset + done), n < 0 ? errno : ENOSPC);
+    done += size_t(n);
+  }
+}
+
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {
   int removed = 0;
   std::error_code error;
@@ -104,6 +125,11 @@ void AtomicFileWriter::write(const void* data, size_t bytes) {
 void AtomicFileWriter::padTo(uint64_t offset) {
   static const char zeros[64] = {};
   while (written_ < offset) write(zeros, static_cast<size_t>(std::min<uint64_t>(sizeof zeros, offset - written_)));
+}
+
+void AtomicFileWriter::overwrite(uint64_t offset, const void* data, size_t bytes) {
+  if (offset + bytes > written_) throw Error(ErrorKind::Internal, path_ + ": overwrite past what was written");
+  writeExactlyAt(fd_, path_, data, bytes, offset);
 }
 
 void AtomicFileWriter::commit() {

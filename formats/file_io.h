@@ -23,6 +23,11 @@ uint64_t readFileInChunks(const std::string& path, const std::function<void(cons
 // XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);
 
+// pread / pwrite of exactly `bytes` at `offset`, or Error(Io) naming `path`
+// and the byte (a read past the end is an error too).
+void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset);
+void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset);
+
 // Removes the temporary files that writers killed mid-write left in
 // `directory` ("NAME.tmp-PID" whose process is gone); only names starting
 // with `prefix` when it is given. Returns how many it removed.
@@ -40,6 +45,8 @@ class AtomicFileWriter {
 
   void write(const void* data, size_t bytes);
   void padTo(uint64_t offset);  // zero bytes up to `offset`
+  // Replaces bytes already written (a header whose checksums come last).
+  void overwrite(uint64_t offset, const void* data, size_t bytes);
   uint64_t written() const { return written_; }
   void commit();
 

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <memory>
 #include <vector>
 
 #include "core/error.h"
@@ -193,6 +194,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     fail(name, sectionName(levelCount, depth), "metadata is not a JSON object");
   for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[l].checksum);
   out.fileBytes = bytes.size();
+  out.headerChecksum = header.headerChecksum;
   return out;
 }
 
@@ -236,8 +238,8 @@ SvdagFile::~SvdagFile() {
   if (mapping_) ::munmap(mapping_, mappedBytes_);
 }
 
-void writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
-                const std::string& metadataJson, const WriteOptions& write) {
+uint64_t writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
+                    const std::string& metadataJson, const WriteOptions& write) {
   if (dag.depth < kMinDepth || dag.depth > kMaxDepth || static_cast<int>(dag.interior.size()) != dag.depth - 2)
     throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(dag.depth) + " with " +
                                          std::to_string(dag.interior.size() + 1) + " levels");
@@ -247,12 +249,12 @@ void writeSvdag(const std::string& path, const DagView& dag, const WorldTransfor
   std::vector<LevelSource> levels;
   for (auto words : dag.interior) levels.push_back({asBytes(words), {}, interiorNodeCount(words)});
   levels.push_back({asBytes(dag.leaves), {}, dag.leaves.size()});
-  writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson, write);
+  return writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson, write);
 }
 
-void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
-                      const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
-                      const WriteOptions& write) {
+uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
+                          const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
+                          const WriteOptions& write) {
   if (depth < kMinDepth || depth > kMaxDepth || static_cast<int>(levels.size()) != depth - 1)
     throw Error(ErrorKind::Internal, path + ": cannot write a DAG of depth " + std::to_string(depth) + " with " +
                                          std::to_string(levels.size()) + " levels");
@@ -287,22 +289,21 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
       table[i].itemCount = levels[i].nodes;
       table[i].checksum = checksum(levels[i].bytes);
     } else {
+      // Its size now; its checksum while it is copied (read once).
       std::error_code error;
       table[i].length = std::filesystem::file_size(levels[i].file, error);
       if (error) throw Error(ErrorKind::Io, levels[i].file + ": cannot read its size: " + error.message());
       table[i].itemCount = levels[i].nodes;
-      table[i].checksum = fileChecksum(levels[i].file);
     }
     if (!isMeta && table[i].length % (isLeaf ? 8 : 4) != 0)
       throw Error(ErrorKind::Internal, path + ": level " + std::to_string(i) + " is not a whole number of words");
     offset += table[i].length;
   }
-  header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
-  header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));
 
+  // The header and table go in last, over zeros, once every checksum is known.
   AtomicFileWriter out(path, write.flushToDisk);
-  out.write(&header, sizeof header);
-  out.write(table.data(), table.size() * sizeof(SectionEntry));
+  out.padTo(kTableOffset + table.size() * sizeof(SectionEntry));
+  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
   for (size_t i = 0; i < table.size(); ++i) {
     out.padTo(table[i].offset);
     if (i == levels.size()) {
@@ -310,13 +311,23 @@ void writeSvdagLevels(const std::string& path, int depth, const std::vector<Leve
     } else if (levels[i].file.empty()) {
       out.write(levels[i].bytes.data(), levels[i].bytes.size());
     } else {
-      const uint64_t copied = readFileInChunks(levels[i].file, [&](const char* data, size_t bytes) { out.write(data, bytes); });
+      XXH3_64bits_reset(state.get());
+      const uint64_t copied = readFileInChunks(levels[i].file, [&](const char* data, size_t bytes) {
+        XXH3_64bits_update(state.get(), data, bytes);
+        out.write(data, bytes);
+      });
       if (copied != table[i].length) throw Error(ErrorKind::Io, levels[i].file + ": changed while it was copied");
+      table[i].checksum = XXH3_64bits_digest(state.get());
     }
     if (write.afterSection) write.afterSection();
   }
+  header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
+  header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));
+  out.overwrite(0, &header, sizeof header);
+  out.overwrite(kTableOffset, table.data(), table.size() * sizeof(SectionEntry));
   if (out.written() != offset) throw Error(ErrorKind::Internal, path + ": wrote " + std::to_string(out.written()) + " bytes, laid out " + std::to_string(offset));
   out.commit();
+  return header.headerChecksum;
 }
 
 }  // namespace svodag

@@ -22,6 +22,9 @@ struct SvdagContents {
   std::string metadataJson;
   std::vector<uint64_t> levelChecksums;  // XXH3-64 of each level section, root first
   uint64_t fileBytes = 0;
+  // XXH3-64 of the header, which holds the table's checksum, which holds
+  // every section's: the identity of the whole file's content.
+  uint64_t headerChecksum = 0;
 };
 
 // Validates `bytes` as a .svdag file; `name` is used in error messages.
@@ -60,18 +63,19 @@ struct LevelSource {
 // Writes a .svdag atomically from levels that the caller vouches are a
 // minimal canonical DAG of `voxelCount` voxels (the merge builds them so;
 // `svodag verify` checks it). The bytes are those writeSvdag gives for the
-// same DAG. File levels are read twice: once for the checksums, once to copy.
+// same DAG. File levels are read once: hashed while copied, the header and
+// table written last. Returns the header checksum (SvdagContents::headerChecksum).
 struct WriteOptions {
   bool flushToDisk = true;            // see AtomicFileWriter (formats/file_io.h)
   std::function<void()> afterSection;  // after each section (progress, fault injection)
 };
-void writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
-                      const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
-                      const WriteOptions& write = {});
+uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
+                          const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
+                          const WriteOptions& write = {});
 
 // Writes the DAG atomically. `metadataJson` must be a JSON object; the
 // writer refuses an empty DAG and a non-canonical one.
-void writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
-                const std::string& metadataJson, const WriteOptions& write = {});
+uint64_t writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
+                    const std::string& metadataJson, const WriteOptions& write = {});
 
 }  // namespace svodag

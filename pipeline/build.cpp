@@ -305,7 +305,8 @@ void checkOpenFileLimit(int threads) {
                                       " threads, and ulimit -n is " + std::to_string(limit.rlim_cur) + ": raise it or give fewer --threads");
 }
 
-// The journal's finished tiles: index -> (voxels, bytes, checksum, svo nodes).
+// The journal's finished tiles: index -> (voxels, file bytes, the file's
+// header checksum, svo nodes, open rays).
 struct TileRecord {
   uint64_t voxels = 0, bytes = 0, checksum = 0, svoNodes = 0, openRays = 0;
 };
@@ -561,15 +562,23 @@ BuildReport build(const BuildOptions& options) {
     bool good = it != finished.end();
     if (good && it->second.voxels > 0) {
       std::error_code error;
-      good = std::filesystem::exists(work.tile(tile), error) && std::filesystem::file_size(work.tile(tile), error) == it->second.bytes &&
-             fileChecksum(work.tile(tile)) == it->second.checksum;
+      good = std::filesystem::exists(work.tile(tile), error) && std::filesystem::file_size(work.tile(tile), error) == it->second.bytes;
+      try {
+        // Every byte checked, and the file the journal names.
+        good = good && SvdagFile::open(work.tile(tile)).contents().headerChecksum == it->second.checksum;
+      } catch (const Error&) {
+        good = false;
+      }
     }
     if (good) ++report.tilesReused;
     else todo.push_back(tile);
   }
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
-  std::stable_sort(todo.begin(), todo.end(), [&](uint64_t a, uint64_t b) { return bins->triangles(binOf(a)) > bins->triangles(binOf(b)); });
+  std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
+  for (uint64_t tile : todo) bySize.push_back({bins->triangles(binOf(tile)), tile});
+  std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
   checkFreeSpace(work.root(), 1u << 20, "building the tiles");
   progress.beginStage("tiles", tiles.size(), "tiles");
   progress.advance(report.tilesReused);
@@ -586,7 +595,7 @@ BuildReport build(const BuildOptions& options) {
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
         const bool countRays = binBy == BinBy::Tile || grid.tileCoord(tile).z == 0;
-        const TileRecord record{outcome.voxels, outcome.fileBytes, outcome.fileChecksum, outcome.svoNodes, countRays ? outcome.voxelize.openRays : 0};
+        const TileRecord record{outcome.voxels, outcome.fileBytes, outcome.headerChecksum, outcome.svoNodes, countRays ? outcome.voxelize.openRays : 0};
         journal.append(tileEntry(tile, record));
         crashPoint("tile-journaled");
         {
@@ -656,11 +665,11 @@ BuildReport build(const BuildOptions& options) {
   progress.beginStage("write", 1, "files");
   BuildOptions described = options;
   described.inputs = goodInputs;
-  writeSvdagLevels(options.output, depth, merged.levels(), transform, report.voxels,
+  const uint64_t fileIdentity = writeSvdagLevels(options.output, depth, merged.levels(), transform, report.voxels,
                    buildMetadata(described, depth, transform, report.triangles, report.skippedTriangles, report.voxels),
                    {.flushToDisk = true, .afterSection = [] { crashPoint("write-section"); }});
   report.fileBytes = std::filesystem::file_size(options.output);
-  journal.append({"done", hex64(fileChecksum(options.output)), std::to_string(report.fileBytes)});
+  journal.append({"done", hex64(fileIdentity), std::to_string(report.fileBytes)});
   progress.advance();
   progress.endStage();
 

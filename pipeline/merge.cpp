@@ -46,27 +46,6 @@ class LevelWriter {
   std::vector<uint8_t> buffer_;
 };
 
-// pread/pwrite that finish or throw, naming the file and the byte.
-void readAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset) {
-  auto* p = static_cast<uint8_t*>(data);
-  for (size_t done = 0; done < bytes;) {
-    const ssize_t n = ::pread(fd, p + done, bytes - done, off_t(offset + done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throwIoError(path, "read failed at byte " + std::to_string(offset + done), n < 0 ? errno : EIO);
-    done += size_t(n);
-  }
-}
-
-void writeAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset) {
-  const auto* p = static_cast<const uint8_t*>(data);
-  for (size_t done = 0; done < bytes;) {
-    const ssize_t n = ::pwrite(fd, p + done, bytes - done, off_t(offset + done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throwIoError(path, "write failed at byte " + std::to_string(offset + done), n < 0 ? errno : ENOSPC);
-    done += size_t(n);
-  }
-}
-
 // A scratch file of the merge, open for reading and writing at offsets.
 class ScratchFile {
  public:
@@ -101,7 +80,7 @@ class RegionReader {
   const uint8_t* at(uint64_t pos, size_t count) {
     if (pos < start_ || pos + count > start_ + buffer_.size()) {
       buffer_.resize(size_t(std::min<uint64_t>(std::max(capacity_, count), bytes_ - pos)));
-      readAt(file_->fd(), file_->path(), buffer_.data(), buffer_.size(), offset_ + pos);
+      readExactlyAt(file_->fd(), file_->path(), buffer_.data(), buffer_.size(), offset_ + pos);
       start_ = pos;
     }
     return buffer_.data() + (pos - start_);
@@ -136,7 +115,7 @@ class MapWriter {
   void flush() {
     if (window_.empty()) return;
     if (base_ + window_.size() > entries_) throw Error(ErrorKind::Internal, file_->path() + ": merge: a map entry beyond its tile's level");
-    writeAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4, offset_ + base_ * 4);
+    writeExactlyAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4, offset_ + base_ * 4);
     window_ = {};
   }
 
@@ -186,7 +165,7 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
       const int fd = ::open(tiles[t].path.c_str(), O_RDONLY | O_CLOEXEC);
       if (fd < 0) throwIoError(tiles[t].path, "cannot open", errno);
       try {
-        readAt(fd, tiles[t].path, bytes.data(), bytes.size(), offset);
+        readExactlyAt(fd, tiles[t].path, bytes.data(), bytes.size(), offset);
       } catch (...) {
         ::close(fd);
         throw;
@@ -194,7 +173,7 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
       ::close(fd);
       if (!leaves) {
         map.resize(size_t((childMapRegions[t + 1] - childMapRegions[t]) / 4));
-        readAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4, childMapRegions[t]);
+        readExactlyAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4, childMapRegions[t]);
         words.resize(bytes.size() / 4);
         std::memcpy(words.data(), bytes.data(), bytes.size());
         for (size_t w = 0; w < words.size();) {
@@ -204,7 +183,7 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
         }
         std::memcpy(bytes.data(), words.data(), bytes.size());
       }
-      writeAt(remapped.fd(), remapped.path(), bytes.data(), bytes.size(), remappedRegions[t]);
+      writeExactlyAt(remapped.fd(), remapped.path(), bytes.data(), bytes.size(), remappedRegions[t]);
     }
   });
 }
@@ -258,7 +237,7 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
     RegionReader reader;
     MapWriter map;
     uint64_t pos = 0;  // word offset in the tile's level
-    uint32_t node[9];
+    uint32_t node[9] = {};
     int length = 0;
   };
   std::vector<Cursor> cursors;
@@ -415,7 +394,7 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
   std::vector<std::pair<uint64_t, uint32_t>> roots;
   for (size_t i = 0; i < tiles.size(); ++i) {
     uint32_t root = 0;
-    readAt(childMap->fd(), childMap->path(), &root, 4, childMapRegions[i]);
+    readExactlyAt(childMap->fd(), childMap->path(), &root, 4, childMapRegions[i]);
     roots.push_back({tiles[i].tile, root});
   }
   childMap.reset();

@@ -132,21 +132,12 @@ TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
   struct stat st{};
   if (::fstat(fd_, &st) != 0) throwIoError(binsPath, "cannot stat", errno);
   const uint64_t fileBytes = uint64_t(st.st_size);
-  auto readAt = [&](void* data, size_t bytes, uint64_t offset) {
-    for (size_t done = 0; done < bytes;) {
-      const ssize_t n = ::pread(fd_, static_cast<char*>(data) + done, bytes - done, off_t(offset + done));
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) throwIoError(binsPath, "read failed at byte " + std::to_string(offset + done), errno);
-      if (n == 0) corrupt("truncated at byte " + std::to_string(offset + done));
-      done += size_t(n);
-    }
-  };
   uint64_t indexOffset = 0;
   if (fileBytes < 32) corrupt("too short to hold a bin index");
-  readAt(&indexOffset, 8, fileBytes - 8);
+  readExactlyAt(fd_, binsPath, &indexOffset, 8, fileBytes - 8);
   if (indexOffset > fileBytes - 32) corrupt("the bin index offset points outside the file");
   std::vector<uint8_t> index(size_t(fileBytes - 8 - indexOffset));
-  readAt(index.data(), index.size(), indexOffset);
+  readExactlyAt(fd_, binsPath, index.data(), index.size(), indexOffset);
   if (std::memcmp(index.data(), kIndexMagic, 8) != 0) corrupt("no bin index at byte " + std::to_string(indexOffset));
   uint64_t count = 0, stored = 0;
   std::memcpy(&count, index.data() + 8, 8);
@@ -201,13 +192,7 @@ void TriangleBins::read(uint64_t bin, const std::function<void(std::span<const T
     batch.resize(e.triangles);
     auto* bytes = reinterpret_cast<char*>(batch.data());
     const size_t total = e.triangles * kRecordBytes;
-    for (size_t done = 0; done < total;) {
-      const ssize_t n = ::pread(fd_, bytes + done, total - done, off_t(e.offset + done));
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) throwIoError(binsPath_, "read failed at byte " + std::to_string(e.offset + done), errno);
-      if (n == 0) throw Error(ErrorKind::Format, binsPath_ + ": truncated at byte " + std::to_string(e.offset + done));
-      done += size_t(n);
-    }
+    readExactlyAt(fd_, binsPath_, bytes, total, e.offset);
     if (XXH3_64bits(bytes, total) != e.checksum)
       throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." + std::to_string(e.offset + total) +
                                          " (bin " + std::to_string(bin) + "): checksum mismatch");

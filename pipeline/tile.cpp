@@ -4,7 +4,6 @@
 #include <nlohmann/json.hpp>
 
 #include "core/svo.h"
-#include "formats/file_io.h"
 #include "formats/svdag.h"
 #include "pipeline/reduce.h"
 
@@ -27,7 +26,6 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
   for (Brick& b : voxels.bricks) b.key &= localMask;
   voxels.depth = grid.tileDepth;
   outcome.voxels = voxels.voxelCount();
-  outcome.bricks = voxels.bricks.size();
 
   Dag dag;
   {
@@ -37,16 +35,14 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
     outcome.svoNodes += svo.leaves.size();
     dag = reduceToDag(svo);
   }
-  for (uint64_t n : dagNodesPerLevel(dag.view())) outcome.dagNodes += n;
   WorldTransform tileTransform = transform;
   for (int a = 0; a < 3; ++a) tileTransform.origin[a] = transform.origin[a] + double(first[a]) * transform.voxelSize;
   const nlohmann::json meta = {{"tool", "svodag"}, {"tool_version", SVODAG_VERSION}, {"tile", tile},
                                {"grid_depth", grid.depth}, {"tile_depth", grid.tileDepth}};
   // Unflushed: a rerun checks the tile against its journal checksum anyway,
   // and a flush per tile costs more than many tiles take to build.
-  writeSvdag(path, dag.view(), tileTransform, meta.dump(), {.flushToDisk = false, .afterSection = {}});
+  outcome.headerChecksum = writeSvdag(path, dag.view(), tileTransform, meta.dump(), {.flushToDisk = false, .afterSection = {}});
   outcome.fileBytes = std::filesystem::file_size(path);
-  outcome.fileChecksum = fileChecksum(path);
   return outcome;
 }
 

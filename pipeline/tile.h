@@ -16,11 +16,9 @@ namespace svodag {
 
 struct TileOutcome {
   uint64_t voxels = 0;  // 0: the tile is empty and no file was written
-  uint64_t bricks = 0;
   uint64_t svoNodes = 0;
-  uint64_t dagNodes = 0;
   uint64_t fileBytes = 0;
-  uint64_t fileChecksum = 0;  // XXH3-64 of the tile's file
+  uint64_t headerChecksum = 0;  // the tile file's identity (SvdagContents::headerChecksum)
   VoxelizeStats voxelize;
 };
 
