@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <optional>
 #include <mutex>
 #include <span>
@@ -384,6 +385,223 @@ int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid) {
   return std::clamp(int(fit), 1, std::max(1, threads));
 }
 
+namespace {
+
+// What every stage of one tiled build shares.
+struct BuildContext {
+  const BuildOptions& options;
+  VoxelMode mode;
+  Fill fill;
+  BinBy binBy;
+  int threads;
+  uint64_t budget;
+  const ReadOptions& read;
+  const WorkDir& work;
+  Journal& journal;
+  Progress& progress;
+  TileGrid grid;
+  WorldTransform transform;
+  std::string sceneName;
+};
+
+// The last journal entry of a step (a later one supersedes an earlier one);
+// the pointer lives until the next append.
+const std::vector<std::string>* lastEntry(const Journal& journal, const std::string& step) {
+  const auto& entries = journal.entries();
+  for (auto it = entries.rbegin(); it != entries.rend(); ++it)
+    if (!it->empty() && (*it)[0] == step) return &*it;
+  return nullptr;
+}
+
+// Stage 2: the triangles into bins, unless the bins are there and match
+// the journal (every extent is checked before a tile trusts it).
+std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::vector<std::string>& goodInputs, BuildReport& report) {
+  if (const auto* e = lastEntry(c.journal, "partition"); e && e->size() >= 5) {
+    std::error_code error;
+    if (std::filesystem::file_size(c.work.bins(), error) == journalCount((*e)[3], c.work.journal()) && !error) {
+      try {
+        auto bins = std::make_unique<TriangleBins>(c.work.bins());
+        if (bins->indexChecksum() == parseHex64((*e)[4], c.work.journal())) {
+          bins->verify();
+          report.binnedTriangles = journalCount((*e)[1], c.work.journal());
+          return bins;
+        }
+      } catch (const Error&) {
+        // damaged: partition again
+      }
+    }
+  }
+  checkFreeSpace(c.work.root(), uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
+  c.progress.beginStage("partition", report.triangles, "triangles");
+  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
+  std::vector<Triangle> batch;
+  for (const std::string& path : goodInputs) {
+    auto stream = openTriangleStream(path, c.read);
+    while (stream->next(batch, kBatchTriangles) > 0) {
+      partitioner.add(batch);
+      c.progress.advance(batch.size());
+      c.progress.addTriangles(batch.size());
+      crashPoint("partition-batch");
+    }
+  }
+  const PartitionSummary summary = partitioner.finish();
+  crashPoint("partition-done");
+  c.journal.append({"partition", std::to_string(summary.records), std::to_string(summary.bins), std::to_string(summary.binBytes),
+                    hex64(summary.indexChecksum)});
+  report.binnedTriangles = summary.records;
+  c.progress.endStage();
+  return std::make_unique<TriangleBins>(c.work.bins());
+}
+
+// Stage 3: the tiles. Each bin feeds its tile (or, for solid fill, every
+// tile of its column). Tiles the journal has, whose files check out, stay.
+// Returns the tiles that hold voxels, in order.
+std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bins, BuildReport& report) {
+  std::vector<uint64_t> tiles;
+  if (c.binBy == BinBy::Tile) {
+    tiles = bins.bins();
+  } else {
+    for (uint64_t column : bins.bins())
+      for (int64_t tz = 0; tz < c.grid.tilesPerAxis(); ++tz)
+        tiles.push_back(c.grid.tileIndex(int64_t(column / uint64_t(c.grid.tilesPerAxis())), int64_t(column % uint64_t(c.grid.tilesPerAxis())), tz));
+    std::sort(tiles.begin(), tiles.end());
+  }
+  auto binOf = [&](uint64_t tile) { return c.binBy == BinBy::Tile ? tile : c.grid.columnOf(tile); };
+  std::map<uint64_t, TileRecord> finished;
+  for (const auto& e : c.journal.entries())
+    if (e.size() == 7 && e[0] == "tile")
+      finished[parseHex64(e[1], c.work.journal())] = {journalCount(e[2], c.work.journal()), journalCount(e[3], c.work.journal()),
+                                                    parseHex64(e[4], c.work.journal()), journalCount(e[5], c.work.journal()),
+                                                    journalCount(e[6], c.work.journal())};
+  std::vector<uint64_t> todo;
+  for (uint64_t tile : tiles) {
+    const auto it = finished.find(tile);
+    bool good = it != finished.end();
+    if (good && it->second.voxels > 0) {
+      std::error_code error;
+      good = std::filesystem::exists(c.work.tile(tile), error) && std::filesystem::file_size(c.work.tile(tile), error) == it->second.bytes;
+      try {
+        // Every byte checked, and the file the journal names.
+        good = good && SvdagFile::open(c.work.tile(tile)).contents().headerChecksum == it->second.checksum;
+      } catch (const Error&) {
+        good = false;
+      }
+    }
+    if (good) ++report.tilesReused;
+    else todo.push_back(tile);
+  }
+  // The largest bins first, so that no thread is left with a big one at the end.
+  report.tilesBuilt = todo.size();
+  std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
+  for (uint64_t tile : todo) bySize.push_back({bins.triangles(binOf(tile)), tile});
+  std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
+  checkFreeSpace(c.work.root(), 1u << 20, "building the tiles");
+  c.progress.beginStage("tiles", tiles.size(), "tiles");
+  c.progress.advance(report.tilesReused);
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex finishedLock;
+  VoxelizeStats totals;
+  report.tileThreads = std::min(tileThreads(c.grid.tileDepth, c.budget, c.threads, c.fill == Fill::Solid), int(std::max<size_t>(1, todo.size())));
+  onThreads(report.tileThreads, [&](int) {
+    try {
+      for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
+        const uint64_t tile = todo[i];
+        const TileOutcome outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile));
+        crashPoint("tile-built");
+        // Solid fill: each tile of a column sees the column's open rays; count them once.
+        const bool countRays = c.binBy == BinBy::Tile || c.grid.tileCoord(tile).z == 0;
+        const TileRecord record{outcome.voxels, outcome.fileBytes, outcome.headerChecksum, outcome.svoNodes, countRays ? outcome.voxelize.openRays : 0};
+        c.journal.append(tileEntry(tile, record));
+        crashPoint("tile-journaled");
+        {
+          std::lock_guard guard(finishedLock);
+          finished[tile] = record;
+          totals.candidatePairs += outcome.voxelize.candidatePairs;
+          totals.exactTests += outcome.voxelize.exactTests;
+        }
+        c.progress.advance();
+        c.progress.addVoxels(outcome.voxels);
+      }
+    } catch (...) {
+      failed = true;
+      throw;
+    }
+  });
+  c.progress.endStage();
+  report.candidatePairs = totals.candidatePairs;
+  report.exactTests = totals.exactTests;
+
+  std::vector<TileDagFile> tileFiles;
+  uint64_t openRays = 0;
+  for (uint64_t tile : tiles) {
+    const TileRecord& r = finished.at(tile);
+    report.voxels += r.voxels;
+    report.svoNodes += r.svoNodes;
+    openRays += r.openRays;
+    if (r.voxels > 0) tileFiles.push_back({tile, c.work.tile(tile)});
+  }
+  report.tiles = tileFiles.size();
+  // The octree's nodes above the tiles: the tiles' distinct ancestors.
+  std::vector<uint64_t> ancestors;
+  for (const auto& t : tileFiles) ancestors.push_back(t.tile);
+  for (int g = c.grid.tileLevels() - 1; g >= 0; --g) {
+    for (uint64_t& key : ancestors) key >>= 3;
+    ancestors.erase(std::unique(ancestors.begin(), ancestors.end()), ancestors.end());
+    report.svoNodes += ancestors.size();
+  }
+  if (tileFiles.empty())
+    throw Error(ErrorKind::Input, c.sceneName + (c.fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
+                                                                        std::to_string(openRays) + " rays met it an odd number of times)"
+                                                                  : ": no voxels (the mesh lies outside the grid)"));
+
+  return tileFiles;
+}
+
+// Stage 4: merge the tiles level by level, then the levels above them.
+MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tileFiles, BuildReport& report) {
+  c.work.clearLevels();  // what a killed merge left
+  std::vector<std::string> tilePaths;
+  for (const auto& t : tileFiles) tilePaths.push_back(t.path);
+  // The merged levels, and per level a remapped copy of the tiles' level and its map.
+  checkFreeSpace(c.work.root(), 3 * filesBytes(tilePaths), "merging the tiles");
+  c.progress.beginStage("merge", uint64_t(c.grid.depth - 1), "levels");
+  MergeOptions merge;
+  merge.levelPath = [&](int g) { return c.work.level(g); };
+  merge.scratchPath = [&](const std::string& name) { return c.work.root() + "/levels/" + name + ".scratch"; };
+  merge.onLevel = [&](int) {
+    c.progress.advance();
+    crashPoint("merge-level");
+  };
+  merge.threads = c.threads;
+  MergedDag merged = mergeTileDags(c.grid, tileFiles, merge);
+  c.progress.advance(uint64_t(c.grid.tileLevels()));
+  c.progress.endStage();
+  for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;
+
+  return merged;
+}
+
+// Stage 5: the file, atomically: it exists whole or not at all.
+void writeStage(const BuildContext& c, const MergedDag& merged, const std::vector<std::string>& goodInputs, BuildReport& report) {
+  const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
+  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20), "writing " + c.options.output);
+  c.progress.beginStage("write", 1, "files");
+  BuildOptions described = c.options;
+  described.inputs = goodInputs;
+  const uint64_t fileIdentity = writeSvdagLevels(c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
+                   buildMetadata(described, c.grid.depth, c.transform, report.triangles, report.skippedTriangles, report.voxels),
+                   {.flushToDisk = true, .afterSection = [] { crashPoint("write-section"); }});
+  report.fileBytes = std::filesystem::file_size(c.options.output);
+  c.journal.append({"done", hex64(fileIdentity), std::to_string(report.fileBytes)});
+  c.progress.advance();
+  c.progress.endStage();
+
+}
+
+}  // namespace
+
 BuildReport build(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
@@ -416,12 +634,7 @@ BuildReport build(const BuildOptions& options) {
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
 
   // Stage 1: scan (bounds and counts) unless the journal has it.
-  auto findEntry = [&](const std::string& step) -> const std::vector<std::string>* {
-    const auto& entries = journal.entries();  // the last entry of a step counts
-    for (auto it = entries.rbegin(); it != entries.rend(); ++it)
-      if (!it->empty() && (*it)[0] == step) return &*it;
-    return nullptr;
-  };
+  auto findEntry = [&](const std::string& step) { return lastEntry(journal, step); };
   // A manifest that matches in everything but the tile depth is this build's:
   // its scan can be trusted, and its tile depth is kept unless one is given.
   const std::string before = readText(work.manifest());
@@ -498,180 +711,12 @@ BuildReport build(const BuildOptions& options) {
   report.tileDepth = tileDepth;
   report.memoryBudget = budget;
 
-  // Stage 2: partition the triangles into bins, unless the bins are there
-  // and match the journal.
-  const BinBy binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile;
-  std::optional<TriangleBins> bins;
-  if (const auto* e = findEntry("partition"); e && e->size() >= 5) {
-    std::error_code error;
-    if (std::filesystem::file_size(work.bins(), error) == journalCount((*e)[3], work.journal()) && !error) {
-      try {
-        bins.emplace(work.bins());
-        if (bins->indexChecksum() != parseHex64((*e)[4], work.journal())) bins.reset();
-        else bins->verify();  // every extent, before any tile trusts it
-      } catch (const Error&) {
-        bins.reset();  // damaged: partition again
-      }
-    }
-    report.binnedTriangles = journalCount((*e)[1], work.journal());
-  }
-  if (!bins) {
-    checkFreeSpace(work.root(), uint64_t(double(scan.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
-    progress.beginStage("partition", scan.triangles, "triangles");
-    TrianglePartitioner partitioner(grid, transform, binBy, work.bins(), budget / 4);
-    std::vector<Triangle> batch;
-    for (const std::string& path : goodInputs) {
-      auto stream = openTriangleStream(path, read);
-      while (stream->next(batch, kBatchTriangles) > 0) {
-        partitioner.add(batch);
-        progress.advance(batch.size());
-        progress.addTriangles(batch.size());
-        crashPoint("partition-batch");
-      }
-    }
-    const PartitionSummary summary = partitioner.finish();
-    crashPoint("partition-done");
-    journal.append({"partition", std::to_string(summary.records), std::to_string(summary.bins), std::to_string(summary.binBytes),
-                    hex64(summary.indexChecksum)});
-    report.binnedTriangles = summary.records;
-    progress.endStage();
-    bins.emplace(work.bins());
-  }
-
-  // Stage 3: the tiles. Each bin feeds its tile (or, for solid fill, every
-  // tile of its column). Tiles the journal has, whose files check out, stay.
-  std::vector<uint64_t> tiles;
-  if (binBy == BinBy::Tile) {
-    tiles = bins->bins();
-  } else {
-    for (uint64_t column : bins->bins())
-      for (int64_t tz = 0; tz < grid.tilesPerAxis(); ++tz)
-        tiles.push_back(grid.tileIndex(int64_t(column / uint64_t(grid.tilesPerAxis())), int64_t(column % uint64_t(grid.tilesPerAxis())), tz));
-    std::sort(tiles.begin(), tiles.end());
-  }
-  auto binOf = [&](uint64_t tile) { return binBy == BinBy::Tile ? tile : grid.columnOf(tile); };
-  std::map<uint64_t, TileRecord> finished;
-  for (const auto& e : journal.entries())
-    if (e.size() == 7 && e[0] == "tile")
-      finished[parseHex64(e[1], work.journal())] = {journalCount(e[2], work.journal()), journalCount(e[3], work.journal()),
-                                                    parseHex64(e[4], work.journal()), journalCount(e[5], work.journal()),
-                                                    journalCount(e[6], work.journal())};
-  std::vector<uint64_t> todo;
-  for (uint64_t tile : tiles) {
-    const auto it = finished.find(tile);
-    bool good = it != finished.end();
-    if (good && it->second.voxels > 0) {
-      std::error_code error;
-      good = std::filesystem::exists(work.tile(tile), error) && std::filesystem::file_size(work.tile(tile), error) == it->second.bytes;
-      try {
-        // Every byte checked, and the file the journal names.
-        good = good && SvdagFile::open(work.tile(tile)).contents().headerChecksum == it->second.checksum;
-      } catch (const Error&) {
-        good = false;
-      }
-    }
-    if (good) ++report.tilesReused;
-    else todo.push_back(tile);
-  }
-  // The largest bins first, so that no thread is left with a big one at the end.
-  report.tilesBuilt = todo.size();
-  std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
-  for (uint64_t tile : todo) bySize.push_back({bins->triangles(binOf(tile)), tile});
-  std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
-  for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
-  checkFreeSpace(work.root(), 1u << 20, "building the tiles");
-  progress.beginStage("tiles", tiles.size(), "tiles");
-  progress.advance(report.tilesReused);
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::mutex finishedLock;
-  VoxelizeStats totals;
-  report.tileThreads = std::min(tileThreads(tileDepth, budget, threads, fill == Fill::Solid), int(std::max<size_t>(1, todo.size())));
-  onThreads(report.tileThreads, [&](int) {
-    try {
-      for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
-        const uint64_t tile = todo[i];
-        const TileOutcome outcome = buildTile(grid, tile, *bins, binOf(tile), transform, mode, fill, work.tile(tile));
-        crashPoint("tile-built");
-        // Solid fill: each tile of a column sees the column's open rays; count them once.
-        const bool countRays = binBy == BinBy::Tile || grid.tileCoord(tile).z == 0;
-        const TileRecord record{outcome.voxels, outcome.fileBytes, outcome.headerChecksum, outcome.svoNodes, countRays ? outcome.voxelize.openRays : 0};
-        journal.append(tileEntry(tile, record));
-        crashPoint("tile-journaled");
-        {
-          std::lock_guard guard(finishedLock);
-          finished[tile] = record;
-          totals.candidatePairs += outcome.voxelize.candidatePairs;
-          totals.exactTests += outcome.voxelize.exactTests;
-        }
-        progress.advance();
-        progress.addVoxels(outcome.voxels);
-      }
-    } catch (...) {
-      failed = true;
-      throw;
-    }
-  });
-  progress.endStage();
-  report.candidatePairs = totals.candidatePairs;
-  report.exactTests = totals.exactTests;
-
-  std::vector<TileDagFile> tileFiles;
-  uint64_t openRays = 0;
-  for (uint64_t tile : tiles) {
-    const TileRecord& r = finished.at(tile);
-    report.voxels += r.voxels;
-    report.svoNodes += r.svoNodes;
-    openRays += r.openRays;
-    if (r.voxels > 0) tileFiles.push_back({tile, work.tile(tile)});
-  }
-  report.tiles = tileFiles.size();
-  // The octree's nodes above the tiles: the tiles' distinct ancestors.
-  std::vector<uint64_t> ancestors;
-  for (const auto& t : tileFiles) ancestors.push_back(t.tile);
-  for (int g = grid.tileLevels() - 1; g >= 0; --g) {
-    for (uint64_t& key : ancestors) key >>= 3;
-    ancestors.erase(std::unique(ancestors.begin(), ancestors.end()), ancestors.end());
-    report.svoNodes += ancestors.size();
-  }
-  if (tileFiles.empty())
-    throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
-                                                                        std::to_string(openRays) + " rays met it an odd number of times)"
-                                                                  : ": no voxels (the mesh lies outside the grid)"));
-
-  // Stage 4: merge the tiles level by level, then the levels above them.
-  work.clearLevels();  // what a killed merge left
-  std::vector<std::string> tilePaths;
-  for (const auto& t : tileFiles) tilePaths.push_back(t.path);
-  // The merged levels, and per level a remapped copy of the tiles' level and its map.
-  checkFreeSpace(work.root(), 3 * filesBytes(tilePaths), "merging the tiles");
-  progress.beginStage("merge", uint64_t(depth - 1), "levels");
-  MergeOptions merge;
-  merge.levelPath = [&](int g) { return work.level(g); };
-  merge.scratchPath = [&](const std::string& name) { return work.root() + "/levels/" + name + ".scratch"; };
-  merge.onLevel = [&](int) {
-    progress.advance();
-    crashPoint("merge-level");
-  };
-  merge.threads = threads;
-  const MergedDag merged = mergeTileDags(grid, tileFiles, merge);
-  progress.advance(uint64_t(grid.tileLevels()));
-  progress.endStage();
-  for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;
-
-  // Stage 5: the file, atomically: it exists whole or not at all.
-  const std::string outputDir = std::filesystem::path(options.output).parent_path().string();
-  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20), "writing " + options.output);
-  progress.beginStage("write", 1, "files");
-  BuildOptions described = options;
-  described.inputs = goodInputs;
-  const uint64_t fileIdentity = writeSvdagLevels(options.output, depth, merged.levels(), transform, report.voxels,
-                   buildMetadata(described, depth, transform, report.triangles, report.skippedTriangles, report.voxels),
-                   {.flushToDisk = true, .afterSection = [] { crashPoint("write-section"); }});
-  report.fileBytes = std::filesystem::file_size(options.output);
-  journal.append({"done", hex64(fileIdentity), std::to_string(report.fileBytes)});
-  progress.advance();
-  progress.endStage();
+  const BuildContext context{options, mode, fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read, work,
+                             journal, progress, grid, transform, sceneName};
+  const std::unique_ptr<TriangleBins> bins = partitionStage(context, goodInputs, report);
+  const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report);
+  const MergedDag merged = mergeStage(context, tileFiles, report);
+  writeStage(context, merged, goodInputs, report);
 
   if (defaultWork && !options.keepWork) {
     std::error_code error;
