@@ -78,17 +78,31 @@ int runImportVdb(const std::string& in, const std::string& out, const std::strin
   return 0;
 }
 
-int runRender(const std::string& in, const std::string& out, const RenderOptions& options, bool force) {
+// `in` is a .svdag file (rendered with `defaults`, framed to fit) or a scene
+// file (.json); the command line's view options are for the former only.
+int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven, int threads, bool force) {
+  Scene scene;
+  if (std::filesystem::path(in).extension() == ".json") {
+    if (viewOptionsGiven)
+      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave out --width, --height, --azimuth, --elevation");
+    scene = readScene(in);
+  } else {
+    scene = std::move(defaults);
+    scene.dag = in;
+  }
+  if (threads > 0) scene.threads = threads;
   refuseToReplace(out, force);
-  const SvdagFile file = SvdagFile::open(in);
+  const SvdagFile file = SvdagFile::open(scene.dag);
+  const auto tracer = makeDagTracer(file.contents().dag);
   RenderStats stats;
-  const Image image = renderDag(file.contents().dag, options, &stats);
+  const Image image = render(*tracer, file.contents().transform, occupiedBox(file.contents().dag), scene, &stats);
   writeImage(image, out);
-  // Only primary rays are traced: shadows and ambient occlusion are not asked for.
-  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit), shadow 0 rays, %.1f Mrays/s, %.2f cubes per ray\n", out.c_str(),
-               options.width, options.height, static_cast<unsigned long long>(stats.primaryRays),
-               static_cast<unsigned long long>(stats.hits), double(stats.primaryRays) / stats.seconds / 1e6,
-               double(stats.steps) / double(std::max<uint64_t>(1, stats.primaryRays)));
+  // Only the effects the scene lists are traced; the counts show it.
+  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
+               out.c_str(), scene.width, scene.height, static_cast<unsigned long long>(stats.primaryRays),
+               static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.shadowRays),
+               static_cast<unsigned long long>(stats.aoRays), double(stats.rays()) / stats.seconds / 1e6,
+               double(stats.steps) / double(std::max<uint64_t>(1, stats.rays())), stats.seconds);
   return 0;
 }
 
@@ -197,15 +211,16 @@ int main(int argc, char** argv) {
   importCmd->add_option("-o,--output", out, "the .svdag file")->required();
   importCmd->add_option("--grid", gridName, "the grid to take (default: the first)");
   importCmd->add_flag("-f,--force", force, "replace the output if it exists");
-  RenderOptions render;
-  auto* renderCmd = app.add_subcommand("render", "a picture of a .svdag file: primary rays, Lambert shading, framed to fit");
-  renderCmd->add_option("input", in, "the .svdag file")->required();
-  renderCmd->add_option("-o,--output", out, "the image (.png, .exr, .jpg, ... by OpenImageIO)")->required();
-  renderCmd->add_option("--width", render.width, "pixels (default 1024)");
-  renderCmd->add_option("--height", render.height, "pixels (default 1024)");
-  renderCmd->add_option("--azimuth", render.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
-  renderCmd->add_option("--elevation", render.elevationDegrees, "camera elevation in degrees (default 20)");
-  renderCmd->add_option("-t,--threads", render.threads, "threads (default: one per core)");
+  Scene renderDefaults;
+  int renderThreads = 0;
+  auto* renderCmd = app.add_subcommand("render", "a picture of a .svdag file (framed to fit) or of a scene file (.json): camera, size, shading, shadows, ambient occlusion");
+  renderCmd->add_option("input", in, "the .svdag file, or a scene .json (docs/rendering.md)")->required();
+  renderCmd->add_option("-o,--output", out, "the image (.png for people; .exr with depth and normal channels; any OpenImageIO format)")->required();
+  auto* widthOpt = renderCmd->add_option("--width", renderDefaults.width, "pixels (default 1024)");
+  auto* heightOpt = renderCmd->add_option("--height", renderDefaults.height, "pixels (default 1024)");
+  auto* azimuthOpt = renderCmd->add_option("--azimuth", renderDefaults.camera.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
+  auto* elevationOpt = renderCmd->add_option("--elevation", renderDefaults.camera.elevationDegrees, "camera elevation in degrees (default 20)");
+  renderCmd->add_option("-t,--threads", renderThreads, "threads (default: one per core)");
   renderCmd->add_flag("-f,--force", force, "replace the output if it exists");
   auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
   convertCmd->add_option("input", in, "the mesh")->required();
@@ -230,7 +245,9 @@ int main(int argc, char** argv) {
     if (*verifyCmd) return runVerify(path);
     if (*statsCmd) return runStats(path, json);
     if (*exportCmd) return runExportVdb(in, out, force);
-    if (*renderCmd) return runRender(in, out, render, force);
+    if (*renderCmd)
+      return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() > 0,
+                       renderThreads, force);
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {
       refuseToReplace(out, force);

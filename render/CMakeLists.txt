@@ -6,5 +6,5 @@ add_library(svodag_render
 )
 add_library(svodag::render ALIAS svodag_render)
 target_link_libraries(svodag_render
-  PUBLIC svodag::core
-  PRIVATE OpenImageIO::OpenImageIO Threads::Threads)
+  PUBLIC svodag::core svodag::formats
+  PRIVATE OpenImageIO::OpenImageIO Threads::Threads nlohmann_json::nlohmann_json)

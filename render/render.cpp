@@ -6,34 +6,171 @@
 
 #include <algorithm>
 #include <atomic>
-#include <bit>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
 #include <thread>
 
 #include "core/error.h"
-#include "render/trace.h"
 
 namespace svodag {
 
 namespace {
 
-using Vec = std::array<double, 3>;
+Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+Vec3 add(const Vec3& a, const Vec3& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
+Vec3 scale(const Vec3& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
+double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+Vec3 cross(const Vec3& a, const Vec3& b) { return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}; }
+double length(const Vec3& a) { return std::sqrt(dot(a, a)); }
+Vec3 normalize(const Vec3& a) { return scale(a, 1.0 / length(a)); }
 
-Vec sub(const Vec& a, const Vec& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec add(const Vec& a, const Vec& b) { return {a[0] + b[0], a[1] + b[1], a[2] + b[2]}; }
-Vec scale(const Vec& a, double s) { return {a[0] * s, a[1] * s, a[2] * s}; }
-double dot(const Vec& a, const Vec& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-Vec cross(const Vec& a, const Vec& b) { return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}; }
-Vec normalize(const Vec& a) { return scale(a, 1.0 / std::sqrt(dot(a, a))); }
+// --- scenes ------------------------------------------------------------------
 
-// The box of the occupied cubes a few levels down (coarse, never too small).
+using Json = nlohmann::json;
+
+class SceneReader {
+ public:
+  explicit SceneReader(std::string name) : name_(std::move(name)) {}
+
+  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
+    throw Error(ErrorKind::Usage, name_ + ": " + key + ": " + what);
+  }
+  void onlyKeys(const Json& object, const std::string& key, std::initializer_list<const char*> allowed) const {
+    if (!object.is_object()) fail(key, "expected an object");
+    for (const auto& [k, v] : object.items()) {
+      bool known = false;
+      for (const char* a : allowed) known = known || k == a;
+      if (!known) fail(key.empty() ? k : key + "." + k, "unknown key");
+    }
+  }
+  double number(const Json& v, const std::string& key, double lo, double hi) const {
+    if (!v.is_number()) fail(key, "expected a number");
+    const double x = v.get<double>();
+    if (!std::isfinite(x) || x < lo || x > hi) fail(key, "must be in " + format(lo) + " .. " + format(hi));
+    return x;
+  }
+  int integer(const Json& v, const std::string& key, int lo, int hi) const {
+    if (!v.is_number_integer()) fail(key, "expected an integer");
+    const int64_t x = v.get<int64_t>();
+    if (x < lo || x > hi) fail(key, "must be in " + std::to_string(lo) + " .. " + std::to_string(hi));
+    return int(x);
+  }
+  Vec3 vector(const Json& v, const std::string& key, bool nonZero) const {
+    if (!v.is_array() || v.size() != 3) fail(key, "expected [x, y, z]");
+    Vec3 out;
+    for (size_t i = 0; i < 3; ++i) out[i] = number(v[i], key + "[" + std::to_string(i) + "]", -1e300, 1e300);
+    if (nonZero && !(length(out) > 0)) fail(key, "must not be zero");
+    return out;
+  }
+
+ private:
+  static std::string format(double x) {
+    std::ostringstream s;
+    s << x;
+    return s.str();
+  }
+  std::string name_;
+};
+
+}  // namespace
+
+Scene parseScene(const std::string& text, const std::string& name, const std::string& baseDirectory) {
+  const SceneReader r(name);
+  Json j;
+  try {
+    j = Json::parse(text);
+  } catch (const Json::parse_error& e) {
+    throw Error(ErrorKind::Usage, name + ": not JSON: byte " + std::to_string(e.byte) + ": " + e.what());
+  }
+  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "threads"});
+  Scene scene;
+  if (!j.contains("dag") || !j["dag"].is_string() || j["dag"].get<std::string>().empty()) r.fail("dag", "expected the path of a .svdag file");
+  const std::filesystem::path dag = j["dag"].get<std::string>();
+  scene.dag = (dag.is_absolute() || baseDirectory.empty() ? dag : std::filesystem::path(baseDirectory) / dag).string();
+  if (j.contains("width")) scene.width = r.integer(j["width"], "width", 1, 16384);
+  if (j.contains("height")) scene.height = r.integer(j["height"], "height", 1, 16384);
+  if (j.contains("threads")) scene.threads = r.integer(j["threads"], "threads", 0, 1024);
+  if (j.contains("camera")) {
+    const Json& c = j["camera"];
+    if (c.is_string()) {
+      if (c.get<std::string>() != "fit") r.fail("camera", "expected \"fit\" or an object");
+    } else {
+      r.onlyKeys(c, "camera", {"fit", "azimuth", "elevation", "position", "target", "up", "fov"});
+      Camera& cam = scene.camera;
+      cam.fit = !c.contains("position");
+      if (c.contains("fit") && (!c["fit"].is_boolean() || c["fit"].get<bool>() != cam.fit))
+        r.fail("camera.fit", cam.fit ? "expected true (no position is given)" : "expected false (a position is given)");
+      if (c.contains("fov")) cam.fovDegrees = r.number(c["fov"], "camera.fov", 1, 170);
+      if (cam.fit) {
+        for (const char* k : {"target", "up"})
+          if (c.contains(k)) r.fail(std::string("camera.") + k, "needs a position (a fit camera aims at the voxels)");
+        if (c.contains("azimuth")) cam.azimuthDegrees = r.number(c["azimuth"], "camera.azimuth", -3600, 3600);
+        if (c.contains("elevation")) cam.elevationDegrees = r.number(c["elevation"], "camera.elevation", -90, 90);
+      } else {
+        for (const char* k : {"azimuth", "elevation"})
+          if (c.contains(k)) r.fail(std::string("camera.") + k, "only for a fit camera");
+        if (!c.contains("target")) r.fail("camera.target", "needed with a position");
+        cam.position = r.vector(c["position"], "camera.position", false);
+        cam.target = r.vector(c["target"], "camera.target", false);
+        if (c.contains("up")) cam.up = r.vector(c["up"], "camera.up", true);
+        const Vec3 forward = sub(cam.target, cam.position);
+        if (!(length(forward) > 0)) r.fail("camera.target", "is the camera's position");
+        if (!(length(cross(normalize(forward), normalize(cam.up))) > 1e-9)) r.fail("camera.up", "is parallel to the view direction");
+      }
+    }
+  }
+  if (j.contains("effects")) {
+    const Json& e = j["effects"];
+    r.onlyKeys(e, "effects", {"shading", "light", "shadows", "ao"});
+    Effects& fx = scene.effects;
+    if (e.contains("shading")) {
+      const std::string s = e["shading"].is_string() ? e["shading"].get<std::string>() : "";
+      if (s == "lambert") fx.shading = Shading::Lambert;
+      else if (s == "normal") fx.shading = Shading::Normal;
+      else if (s == "depth") fx.shading = Shading::Depth;
+      else r.fail("effects.shading", "expected \"lambert\", \"normal\" or \"depth\"");
+    }
+    if (e.contains("light")) fx.light = r.vector(e["light"], "effects.light", true);
+    if (e.contains("shadows")) {
+      r.onlyKeys(e["shadows"], "effects.shadows", {"sun"});
+      if (!e["shadows"].contains("sun")) r.fail("effects.shadows.sun", "expected the direction towards the sun");
+      fx.shadowSun = r.vector(e["shadows"]["sun"], "effects.shadows.sun", true);
+      if (e.contains("light")) r.fail("effects.light", "the light is the shadows' sun; give one of them");
+      fx.light = *fx.shadowSun;
+    }
+    if (e.contains("ao")) {
+      r.onlyKeys(e["ao"], "effects.ao", {"samples", "radius"});
+      AmbientOcclusion ao;
+      if (e["ao"].contains("samples")) ao.samples = r.integer(e["ao"]["samples"], "effects.ao.samples", 1, 4096);
+      if (e["ao"].contains("radius")) ao.radiusVoxels = r.number(e["ao"]["radius"], "effects.ao.radius", 1e-3, 1e9);
+      fx.ao = ao;
+    }
+  }
+  return scene;
+}
+
+Scene readScene(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(ErrorKind::Io, path + ": cannot open the scene");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw Error(ErrorKind::Io, path + ": cannot read the scene");
+  return parseScene(text.str(), path, std::filesystem::path(path).parent_path().string());
+}
+
+// --- framing -----------------------------------------------------------------
+
+namespace {
+
 void occupied(const DagView& dag, int level, uint32_t ref, const std::array<int64_t, 3>& corner, int64_t size, int stopLevel,
-              Vec& lo, Vec& hi) {
+              Box& box) {
   if (level == stopLevel || level == dag.depth - 2) {
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], double(corner[a])), hi[a] = std::max(hi[a], double(corner[a] + size));
+    for (size_t a = 0; a < 3; ++a)
+      box.lo[a] = std::min(box.lo[a], double(corner[a])), box.hi[a] = std::max(box.hi[a], double(corner[a] + size));
     return;
   }
   const auto words = dag.interior[size_t(level)];
@@ -43,72 +180,170 @@ void occupied(const DagView& dag, int level, uint32_t ref, const std::array<int6
     if (!(mask >> octant & 1)) continue;
     const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2, corner[1] + (octant >> 1 & 1) * size / 2,
                                       corner[2] + (octant >> 2 & 1) * size / 2};
-    occupied(dag, level + 1, words[ref + 1 + uint32_t(k++)], c, size / 2, stopLevel, lo, hi);
+    occupied(dag, level + 1, words[ref + 1 + uint32_t(k++)], c, size / 2, stopLevel, box);
   }
 }
 
 }  // namespace
 
-Image renderDag(const DagView& dag, const RenderOptions& options, RenderStats* stats) {
-  if (options.width < 1 || options.height < 1 || options.width > 16384 || options.height > 16384)
-    throw Error(ErrorKind::Usage, "render: image size " + std::to_string(options.width) + "x" + std::to_string(options.height) +
+Box occupiedBox(const DagView& dag) {
+  if (dag.interior.empty() || dag.interior[0].empty()) return {};
+  Box box{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+  occupied(dag, 0, 0, {0, 0, 0}, int64_t{1} << dag.depth, std::min(dag.depth - 2, 6), box);
+  return box;
+}
+
+Vec3 CameraRays::direction(int x, int y) const {
+  const double u = (2 * (x + 0.5) / width - 1) * tanHalfFov * aspect;
+  const double v = (1 - 2 * (y + 0.5) / height) * tanHalfFov;
+  return normalize(add(forward, add(scale(right, u), scale(up, v))));
+}
+
+CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& box) {
+  const Camera& cam = scene.camera;
+  CameraRays out;
+  out.width = scene.width, out.height = scene.height;
+  out.aspect = double(scene.width) / scene.height;
+  const double halfFov = cam.fovDegrees * M_PI / 360;
+  out.tanHalfFov = std::tan(halfFov);
+  Vec3 upHint{0, 1, 0};
+  if (cam.fit) {
+    // A sphere around the occupied box fills the field of view.
+    const Vec3 centre = scale(add(box.lo, box.hi), 0.5);
+    const double radius = 0.5 * length(sub(box.hi, box.lo)) + 1;
+    const double az = cam.azimuthDegrees * M_PI / 180, el = cam.elevationDegrees * M_PI / 180;
+    const Vec3 toCamera = {std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az)};
+    out.eye = add(centre, scale(toCamera, radius / std::sin(halfFov)));
+    out.forward = scale(toCamera, -1);
+  } else {
+    auto toVoxels = [&](const Vec3& w) { return scale(sub(w, transform.origin), 1.0 / transform.voxelSize); };
+    out.eye = toVoxels(cam.position);
+    out.forward = normalize(sub(toVoxels(cam.target), out.eye));
+    upHint = normalize(cam.up);
+  }
+  if (length(cross(out.forward, upHint)) < 1e-3) upHint = std::abs(out.forward[2]) < 0.9 ? Vec3{0, 0, 1} : Vec3{1, 0, 0};
+  out.right = normalize(cross(out.forward, upHint));
+  out.up = cross(out.right, out.forward);
+  return out;
+}
+
+// --- rendering ---------------------------------------------------------------
+
+namespace {
+
+// A hash of (pixel, sample) to [0, 1): the same picture on any number of
+// threads.
+double uniform(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  x ^= x >> 31;
+  return double(x >> 11) * 0x1.0p-53;
+}
+
+// Secondary rays leave the face a little above it, so they do not hit the
+// voxel they start from.
+constexpr double kFaceOffset = 1e-4;
+
+}  // namespace
+
+Image render(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Scene& scene, RenderStats* stats) {
+  if (scene.width < 1 || scene.height < 1 || scene.width > 16384 || scene.height > 16384)
+    throw Error(ErrorKind::Usage, "render: image size " + std::to_string(scene.width) + "x" + std::to_string(scene.height) +
                                       " outside 1..16384");
   const auto start = std::chrono::steady_clock::now();
-  Image image{options.width, options.height, std::vector<uint8_t>(size_t(options.width) * size_t(options.height) * 3)};
-  // Frame the occupied box: a sphere around it fills the field of view.
-  Vec lo = {INFINITY, INFINITY, INFINITY}, hi = {-INFINITY, -INFINITY, -INFINITY};
-  if (!dag.interior.empty() && !dag.interior[0].empty())
-    occupied(dag, 0, 0, {0, 0, 0}, int64_t{1} << dag.depth, std::min(dag.depth - 2, 6), lo, hi);
-  else
-    lo = {0, 0, 0}, hi = lo;
-  const Vec centre = scale(add(lo, hi), 0.5);
-  const double radius = 0.5 * std::sqrt(dot(sub(hi, lo), sub(hi, lo))) + 1;
-  const double az = options.azimuthDegrees * M_PI / 180, el = options.elevationDegrees * M_PI / 180;
-  const Vec toCamera = {std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az)};
-  const double halfFov = options.fovDegrees * M_PI / 360;
-  const Vec eye = add(centre, scale(toCamera, radius / std::sin(halfFov)));
-  const Vec forward = scale(toCamera, -1);
-  const Vec right = normalize(cross(forward, std::abs(forward[1]) > 0.999 ? Vec{0, 0, 1} : Vec{0, 1, 0}));
-  const Vec up = cross(right, forward);
-  const double aspect = double(options.width) / options.height, tanHalf = std::tan(halfFov);
-  const Vec sun = normalize({0.3, 1.0, 0.5});
-  const Vec sunDir = sun;
+  const size_t pixels = size_t(scene.width) * size_t(scene.height);
+  Image image{scene.width, scene.height, std::vector<float>(pixels * 3), std::vector<float>(pixels, INFINITY),
+              std::vector<float>(pixels * 3, 0.0f), std::vector<float>(pixels, 0.0f)};
+  const CameraRays camera = cameraRays(scene, transform, box);
+  const Effects& fx = scene.effects;
+  const Vec3 light = normalize(fx.light);
+  // Depth shading spans the occupied box as seen from the eye.
+  const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
+  const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
+  const double nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
 
   std::atomic<int> nextRow{0};
-  std::atomic<uint64_t> hits{0}, steps{0};
+  std::atomic<uint64_t> hits{0}, steps{0}, shadowRays{0}, aoRays{0};
   auto work = [&] {
-    uint64_t myHits = 0, mySteps = 0;
-    for (int y; (y = nextRow.fetch_add(1)) < options.height;) {
-      for (int x = 0; x < options.width; ++x) {
-        const double u = (2 * (x + 0.5) / options.width - 1) * tanHalf * aspect;
-        const double v = (1 - 2 * (y + 0.5) / options.height) * tanHalf;
-        const Vec dir = normalize(add(forward, add(scale(right, u), scale(up, v))));
-        const RayHit h = traceRay(dag, eye, dir);
+    uint64_t myHits = 0, mySteps = 0, myShadow = 0, myAo = 0;
+    for (int y; (y = nextRow.fetch_add(1)) < scene.height;) {
+      for (int x = 0; x < scene.width; ++x) {
+        const size_t p = size_t(y) * size_t(scene.width) + size_t(x);
+        const Vec3 dir = camera.direction(x, y);
+        const RayHit h = tracer.trace(camera.eye, dir);
         mySteps += h.steps;
-        uint8_t* px = &image.rgb[(size_t(y) * size_t(options.width) + size_t(x)) * 3];
+        float* rgb = &image.rgb[p * 3];
         if (!h.hit) {
-          px[0] = 28, px[1] = 30, px[2] = 36;
+          rgb[0] = 0.11f, rgb[1] = 0.118f, rgb[2] = 0.141f;
           continue;
         }
         ++myHits;
-        Vec n{0, 0, 0};
-        n[size_t(h.axis)] = h.normalSign == 0 ? -dir[size_t(h.axis)] : double(h.normalSign);
-        const double lambert = std::max(0.0, dot(n, sunDir));
-        const double shade = 0.22 + 0.78 * lambert;
-        const double base[3] = {0.86, 0.80, 0.70};
-        for (int c = 0; c < 3; ++c) px[c] = uint8_t(std::clamp(255.0 * base[c] * shade, 0.0, 255.0));
+        const size_t a = size_t(h.axis);
+        Vec3 n{0, 0, 0};
+        n[a] = h.normalSign != 0 ? double(h.normalSign) : (dir[a] > 0 ? -1.0 : 1.0);
+        // The hit point, exactly on the face it entered.
+        Vec3 at = add(camera.eye, scale(dir, h.t));
+        if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? 1 : 0));
+        const Vec3 from = add(at, scale(n, kFaceOffset));
+        double sunVisible = 1, skyVisible = 1;
+        if (fx.shadowSun && dot(n, light) > 0) {
+          ++myShadow;
+          const RayHit s = tracer.trace(from, light);
+          mySteps += s.steps;
+          if (s.hit) sunVisible = 0;
+        }
+        if (fx.ao) {
+          // Cosine-weighted directions over the hemisphere of the face.
+          const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
+          int occluded = 0;
+          for (int i = 0; i < fx.ao->samples; ++i) {
+            const uint64_t seed = (uint64_t(p) << 12 | uint64_t(i)) * 2;
+            const double r = std::sqrt(uniform(seed)), phi = 2 * M_PI * uniform(seed + 1);
+            Vec3 d{0, 0, 0};
+            d[a] = n[a] * std::sqrt(std::max(1e-12, 1 - r * r));
+            d[t1] = r * std::cos(phi), d[t2] = r * std::sin(phi);
+            const RayHit o = tracer.trace(from, d, fx.ao->radiusVoxels);
+            mySteps += o.steps;
+            occluded += o.hit;
+          }
+          myAo += uint64_t(fx.ao->samples);
+          skyVisible = 1 - double(occluded) / fx.ao->samples;
+        }
+        Vec3 colour;
+        switch (fx.shading) {
+          case Shading::Lambert: {
+            const double direct = std::max(0.0, dot(n, light)) * sunVisible;
+            const double shade = 0.22 * skyVisible + 0.78 * direct;
+            colour = {0.86 * shade, 0.80 * shade, 0.70 * shade};
+            break;
+          }
+          case Shading::Normal:
+            colour = scale(add(n, {1, 1, 1}), 0.5 * skyVisible * (0.5 + 0.5 * sunVisible));
+            break;
+          case Shading::Depth: {
+            const double g = std::clamp(1 - (h.t - nearT) / (farT - nearT), 0.0, 1.0) * skyVisible * (0.5 + 0.5 * sunVisible);
+            colour = {g, g, g};
+            break;
+          }
+        }
+        for (size_t c = 0; c < 3; ++c) rgb[c] = float(std::clamp(colour[c], 0.0, 1.0));
+        image.depth[p] = float(h.t * transform.voxelSize);
+        for (size_t c = 0; c < 3; ++c) image.normal[p * 3 + c] = float(n[c]);
+        image.alpha[p] = 1;
       }
     }
-    hits += myHits;
-    steps += mySteps;
+    hits += myHits, steps += mySteps, shadowRays += myShadow, aoRays += myAo;
   };
-  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = scene.threads > 0 ? scene.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   std::vector<std::thread> pool;
   for (int i = 1; i < threads; ++i) pool.emplace_back(work);
   work();
   for (auto& t : pool) t.join();
   if (stats) {
-    stats->primaryRays = uint64_t(options.width) * uint64_t(options.height);
+    stats->primaryRays = pixels;
+    stats->shadowRays = shadowRays;
+    stats->aoRays = aoRays;
     stats->hits = hits;
     stats->steps = steps;
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -118,12 +353,34 @@ Image renderDag(const DagView& dag, const RenderOptions& options, RenderStats* s
 
 void writeImage(const Image& image, const std::string& path) {
   const std::filesystem::path target(path);
+  std::string extension = target.extension().string();
+  std::transform(extension.begin(), extension.end(), extension.begin(), [](unsigned char c) { return char(std::tolower(c)); });
   const std::string temporary =
       (target.parent_path() / ("." + target.stem().string() + ".tmp-" + std::to_string(::getpid()) + target.extension().string())).string();
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw Error(ErrorKind::Usage, path + ": cannot write images of this kind (" + OIIO::geterror() + ")");
-  const OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
-  if (!out->open(temporary, spec) || !out->write_image(OIIO::TypeDesc::UINT8, image.rgb.data()) || !out->close()) {
+  const size_t pixels = size_t(image.width) * size_t(image.height);
+  bool ok;
+  if (extension == ".exr") {
+    OIIO::ImageSpec spec(image.width, image.height, 8, OIIO::TypeDesc::FLOAT);
+    spec.channelnames = {"R", "G", "B", "A", "Z", "N.x", "N.y", "N.z"};
+    spec.alpha_channel = 3;
+    spec.z_channel = 4;
+    std::vector<float> channels(pixels * 8);
+    for (size_t p = 0; p < pixels; ++p) {
+      float* c = &channels[p * 8];
+      for (size_t k = 0; k < 3; ++k) c[k] = image.rgb[p * 3 + k], c[5 + k] = image.normal[p * 3 + k];
+      c[3] = image.alpha[p];
+      c[4] = image.depth[p];
+    }
+    ok = out->open(temporary, spec) && out->write_image(OIIO::TypeDesc::FLOAT, channels.data());
+  } else {
+    const OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
+    std::vector<uint8_t> rgb(pixels * 3);
+    for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = uint8_t(std::lround(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255));
+    ok = out->open(temporary, spec) && out->write_image(OIIO::TypeDesc::UINT8, rgb.data());
+  }
+  if (!ok || !out->close()) {
     const std::string why = out->geterror();
     std::error_code ignored;
     std::filesystem::remove(temporary, ignored);

@@ -1,41 +1,104 @@
 #pragma once
-// Pictures of a DAG: primary rays from a camera that frames the voxels,
-// shaded by the face each ray hits (Lambert, one sun), written with
-// OpenImageIO. The rendering issue adds scenes, shadows and ambient
-// occlusion on top of this; only what is asked for is traced.
+// Pictures of a DAG (or of any Tracer): a scene names the camera, the image
+// and the effects it calls for, and only those are traced: a scene without
+// shadows casts no shadow ray, one without ambient occlusion no AO ray; the
+// counts in RenderStats say what was traced. Images go out through
+// OpenImageIO: PNG (or any 8-bit format) for people, EXR with depth, normal
+// and coverage channels for tools.
+#include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "core/dag.h"
+#include "core/world.h"
+#include "render/trace.h"
 
 namespace svodag {
 
-struct RenderOptions {
-  int width = 1024;
-  int height = 1024;
+using Vec3 = std::array<double, 3>;
+
+enum class Shading { Lambert, Normal, Depth };
+
+struct Camera {
+  bool fit = true;  // frame the occupied voxels from azimuth/elevation
   double azimuthDegrees = 35;    // around the vertical (y) axis, from +z
   double elevationDegrees = 20;  // above the horizontal plane
-  double fovDegrees = 30;
+  Vec3 position{}, target{}, up{0, 1, 0};  // world units, when not fit
+  double fovDegrees = 30;  // vertical
+};
+
+struct AmbientOcclusion {
+  int samples = 16;
+  double radiusVoxels = 8;
+};
+
+struct Effects {
+  Shading shading = Shading::Lambert;
+  Vec3 light{0.3, 1.0, 0.5};            // direction towards the light, for Lambert
+  std::optional<Vec3> shadowSun;        // hard shadows towards this direction (also the light)
+  std::optional<AmbientOcclusion> ao;
+};
+
+struct Scene {
+  std::string dag;  // the .svdag file (a scene file's path is relative to the scene)
+  Camera camera;
+  int width = 1024, height = 1024;
+  Effects effects;
   int threads = 0;  // 0: one per core
 };
 
+// A scene from JSON, e.g.
+//   {"dag": "bunny.svdag", "camera": "fit", "width": 1024, "height": 1024,
+//    "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]},
+//                "ao": {"samples": 16, "radius": 8}}}
+// `camera` is "fit", {"fit": true, "azimuth": .., "elevation": .., "fov": ..}
+// or {"position": [..], "target": [..], "up": [..], "fov": ..} in world units.
+// Unknown keys and values out of range are errors that name the file and
+// the key (`scene.json: effects.ao.samples: ...`).
+Scene parseScene(const std::string& json, const std::string& name, const std::string& baseDirectory);
+Scene readScene(const std::string& path);
+
 struct RenderStats {
-  uint64_t primaryRays = 0;
-  uint64_t hits = 0;
-  uint64_t steps = 0;  // cubes visited by all rays
+  uint64_t primaryRays = 0, shadowRays = 0, aoRays = 0;
+  uint64_t hits = 0;   // primary rays that hit
+  uint64_t steps = 0;  // traversal steps of all rays
   double seconds = 0;
+  uint64_t rays() const { return primaryRays + shadowRays + aoRays; }
 };
 
 struct Image {
   int width = 0, height = 0;
-  std::vector<uint8_t> rgb;  // row-major, top row first
+  std::vector<float> rgb;     // display values in [0, 1], row-major, top row first
+  std::vector<float> depth;   // distance from the camera in world units; +inf where no voxel
+  std::vector<float> normal;  // world-space face normal (x, y, z); 0 where no voxel
+  std::vector<float> alpha;   // 1 where a voxel was hit, else 0
 };
 
-Image renderDag(const DagView& dag, const RenderOptions& options, RenderStats* stats = nullptr);
+// The box of the occupied cubes a few levels down, in voxels (coarse, never
+// too small): what "fit" frames.
+struct Box {
+  Vec3 lo{0, 0, 0}, hi{0, 0, 0};
+};
+Box occupiedBox(const DagView& dag);
 
-// PNG, EXR, ... by the extension, through OpenImageIO; written to a
-// temporary name and renamed, like every output.
+// The camera in voxel space: the ray through pixel (x, y) is eye +
+// t * direction(x, y), with unit direction.
+struct CameraRays {
+  Vec3 eye, forward, right, up;
+  double tanHalfFov = 0, aspect = 1;
+  int width = 1, height = 1;
+  Vec3 direction(int x, int y) const;
+};
+CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& occupied);
+
+Image render(const Tracer& tracer, const WorldTransform& transform, const Box& occupied, const Scene& scene,
+             RenderStats* stats = nullptr);
+
+// By the extension, through OpenImageIO: .exr gets float R, G, B, A, Z and
+// N.x, N.y, N.z; other formats 8-bit RGB. Written to a temporary name and
+// renamed, like every output.
 void writeImage(const Image& image, const std::string& path);
 
 }  // namespace svodag

@@ -1,147 +1,261 @@
 #include "render/trace.h"
 
-#include <algorithm>
 #include <bit>
-#include <cmath>
-#include <limits>
+#include <cstring>
+#include <vector>
 
-#include "core/morton.h"
+#include "core/error.h"
+#include "render/traverse.h"
 
 namespace svodag {
 
 namespace {
 
-// The deepest node on the way from the root to voxel `v`: either the voxel
-// is set (hit), or the cube of the first missing child is returned (its
-// corner and edge, in voxels). The path of the last lookup is kept, so the
-// next one descends only from the deepest node both voxels share: the ray
-// moves to a neighbour, and most steps start a level or two up.
-struct Lookup {
-  bool set = false;
-  std::array<int64_t, 3> cubeMin{};
-  int64_t cubeSize = 1;
+using detail::nonZeroBytes;
+
+template <class T>
+T load(const uint8_t* at) {
+  T value;
+  std::memcpy(&value, at, sizeof(T));
+  return value;
+}
+
+uint32_t below(uint32_t mask, int octant) { return uint32_t(std::popcount(mask & ((1u << octant) - 1))); }
+
+// The two levels under every encoding's interior: a brick's 2x2x2 groups
+// (the node is the 64-bit mask itself) and a group's voxels (the byte).
+struct BrickLevels {
+  static uint32_t mask(int level, int depth, uint64_t node) { return level == depth - 2 ? nonZeroBytes(node) : uint32_t(node); }
+  static uint64_t child(uint64_t node, int octant) { return node >> (8 * octant) & 0xff; }
 };
 
-class PathCache {
+// The .svdag levels in place: a reference is a word offset in an interior
+// level, then the leaf's mask.
+class DagTree {
  public:
-  explicit PathCache(const DagView& dag) : dag_(dag) {}
-
-  Lookup lookup(const std::array<int64_t, 3>& v) {
-    const int depth = dag_.depth;
-    const int interiorLevels = depth - 2;
-    // Levels whose node both the last voxel and this one lie in.
-    int level = 0;
-    if (valid_ > 0) {
-      const uint64_t diff = uint64_t(v[0] ^ last_[0]) | uint64_t(v[1] ^ last_[1]) | uint64_t(v[2] ^ last_[2]);
-      const int shared = diff == 0 ? depth : depth - int(std::bit_width(diff));
-      level = std::min(valid_, shared);
-    }
-    last_ = v;
-    uint32_t ref = refs_[size_t(level)];
-    for (int l = level; l < interiorLevels; ++l) {
-      const int shift = depth - 1 - l;  // the bit of each coordinate that picks the child
-      const int octant = int((v[0] >> shift) & 1) | int((v[1] >> shift) & 1) << 1 | int((v[2] >> shift) & 1) << 2;
-      const std::span<const uint32_t> words = dag_.interior[size_t(l)];
-      const uint32_t mask = childMaskOf(words[ref]);
-      if (!(mask >> octant & 1)) {
-        valid_ = l;  // refs_[0..l] hold the path
-        Lookup out;
-        out.cubeSize = int64_t{1} << shift;
-        for (int a = 0; a < 3; ++a) out.cubeMin[a] = v[a] & ~(out.cubeSize - 1);
-        return out;
-      }
-      ref = words[ref + 1 + uint32_t(std::popcount(mask & ((1u << octant) - 1)))];
-      refs_[size_t(l) + 1] = ref;
-    }
-    valid_ = interiorLevels;
-    const uint64_t brick = dag_.leaves[ref];
-    const int bit = int(mortonEncode({uint32_t(v[0] & 3), uint32_t(v[1] & 3), uint32_t(v[2] & 3)}));
-    Lookup out;
-    out.set = brick >> bit & 1;
-    out.cubeMin = v;
-    return out;
+  using Ref = uint64_t;
+  explicit DagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
+    for (size_t l = 0; l < dag.interior.size(); ++l) levels_[l] = dag.interior[l].data();
+    leaves_ = dag.leaves.data();
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const { return 0; }
+  uint32_t mask(int level, Ref node) const {
+    return level < depth_ - 2 ? childMaskOf(levels_[size_t(level)][node]) : BrickLevels::mask(level, depth_, node);
+  }
+  Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= depth_ - 2) return BrickLevels::child(node, octant);
+    const uint32_t ref = levels_[size_t(level)][node + 1 + below(mask, octant)];
+    return level + 1 < depth_ - 2 ? ref : leaves_[ref];
   }
 
  private:
-  const DagView& dag_;
-  std::array<uint32_t, kMaxDepth> refs_{};  // refs_[l]: the node at level l on the last path (refs_[0] = root = 0)
-  int valid_ = 0;               // refs_[0..valid_] are the last path's
-  std::array<int64_t, 3> last_{};
+  int depth_;
+  bool empty_;
+  std::array<const uint32_t*, kMaxDepth> levels_{};
+  const uint64_t* leaves_ = nullptr;
 };
+
+// Pointer-only SVO: an interior node is 8 u32 word offsets (0: no child),
+// so its mask is read from all eight.
+class PointerSvoTree {
+ public:
+  using Ref = uint64_t;
+  PointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {}
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const { return 0; }
+  uint32_t mask(int level, Ref node) const {
+    if (level >= depth_ - 2) return BrickLevels::mask(level, depth_, node);
+    uint32_t m = 0;
+    for (int octant = 0; octant < 8; ++octant) m |= uint32_t(load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant))) != 0) << octant;
+    return m;
+  }
+  Ref child(int level, Ref node, uint32_t, int octant) const {
+    if (level >= depth_ - 2) return BrickLevels::child(node, octant);
+    const uint64_t word = load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant)));
+    return level + 1 < depth_ - 2 ? word : load<uint64_t>(bytes_ + 4 * word);
+  }
+
+ private:
+  const uint8_t* bytes_;
+  int depth_;
+  bool empty_;
+};
+
+// Mask-pointer SVO: u32 node count, then 5 bytes per interior node (mask,
+// index of the first child over all levels), then the leaves.
+class MaskPointerSvoTree {
+ public:
+  using Ref = uint64_t;
+  MaskPointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
+    if (!empty_) {
+      if (bytes.size() < 4) throw Error(ErrorKind::Format, "mask-pointer SVO: shorter than its header");
+      interiorCount_ = load<uint32_t>(bytes_);
+    }
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const { return 0; }
+  uint32_t mask(int level, Ref node) const {
+    return level < depth_ - 2 ? bytes_[4 + 5 * node] : BrickLevels::mask(level, depth_, node);
+  }
+  Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= depth_ - 2) return BrickLevels::child(node, octant);
+    const uint64_t index = uint64_t(load<uint32_t>(bytes_ + 4 + 5 * node + 1)) + below(mask, octant);
+    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + 4 + 5 * interiorCount_ + 8 * (index - interiorCount_));
+  }
+
+ private:
+  const uint8_t* bytes_;
+  int depth_;
+  bool empty_;
+  uint64_t interiorCount_ = 0;
+};
+
+// Breadth-first SVO: child masks only. The children of node i start at
+// 1 + (set bits in the masks before i); the rank index holds that count at
+// every 8th node, and one 8-byte popcount finishes it.
+class BreadthFirstSvoTree {
+ public:
+  using Ref = uint64_t;
+  BreadthFirstSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
+    if (empty_) return;
+    // The interior's size, level by level from the root.
+    uint64_t levelStart = 0, levelCount = 1;
+    for (int l = 0; l < depth - 2; ++l) {
+      if (levelStart + levelCount > bytes.size()) throw Error(ErrorKind::Format, "breadth-first SVO: masks run past the end");
+      uint64_t next = 0;
+      for (uint64_t i = levelStart; i < levelStart + levelCount; ++i) next += uint64_t(std::popcount(bytes_[i]));
+      levelStart += levelCount;
+      levelCount = next;
+    }
+    interiorCount_ = levelStart;
+    if (bytes.size() != interiorCount_ + 8 * levelCount)
+      throw Error(ErrorKind::Format, "breadth-first SVO: the masks call for " + std::to_string(levelCount) + " leaves");
+    rank_.resize(interiorCount_ / 8 + 1);
+    uint64_t before = 0;
+    for (uint64_t i = 0; i < interiorCount_; ++i) {
+      if (i % 8 == 0) rank_[i / 8] = before;
+      before += uint64_t(std::popcount(bytes_[i]));
+    }
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const { return 0; }
+  uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? bytes_[node] : BrickLevels::mask(level, depth_, node); }
+  Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= depth_ - 2) return BrickLevels::child(node, octant);
+    // The 8 masks from node & ~7 lie inside the buffer: the leaves follow.
+    const uint64_t lowBytes = (node & 7) == 0 ? 0 : ~uint64_t{0} >> (64 - 8 * (node & 7));
+    const uint64_t index = 1 + rank_[node / 8] + uint64_t(std::popcount(load<uint64_t>(bytes_ + (node & ~uint64_t{7})) & lowBytes)) +
+                           below(mask, octant);
+    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + interiorCount_ + 8 * (index - interiorCount_));
+  }
+  uint64_t indexBytes() const { return rank_.size() * sizeof(uint64_t); }
+
+ private:
+  const uint8_t* bytes_;
+  int depth_;
+  bool empty_;
+  uint64_t interiorCount_ = 0;
+  std::vector<uint64_t> rank_;
+};
+
+// The .svdag-style levels as the mask-pointer DAG encoding lays them out.
+// Leaves that do not lie 8-byte aligned in memory are copied to `aligned`.
+DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth, std::vector<uint64_t>& aligned) {
+  DagView view;
+  view.depth = depth;
+  if (bytes.empty()) return view;
+  const uint32_t levels = load<uint32_t>(bytes.data());
+  if (bytes.size() < 4 + 4 * uint64_t(levels) || int(levels) != depth - 1)
+    throw Error(ErrorKind::Format, "mask-pointer DAG: level count does not match depth " + std::to_string(depth));
+  uint64_t at = 4 + 4 * uint64_t(levels);
+  for (uint32_t l = 0; l < levels; ++l) {
+    const uint64_t words = load<uint32_t>(bytes.data() + 4 + 4 * l);
+    if (at + 4 * words > bytes.size()) throw Error(ErrorKind::Format, "mask-pointer DAG: level past the end");
+    const uint8_t* begin = bytes.data() + at;
+    if (l + 1 < levels)
+      view.interior.emplace_back(reinterpret_cast<const uint32_t*>(begin), size_t(words));  // 4-aligned: 4 + 4k bytes in
+    else if (reinterpret_cast<uintptr_t>(begin) % 8 == 0)
+      view.leaves = {reinterpret_cast<const uint64_t*>(begin), size_t(words / 2)};
+    else {
+      aligned.resize(size_t(words / 2));
+      std::memcpy(aligned.data(), begin, aligned.size() * 8);
+      view.leaves = aligned;
+    }
+    at += 4 * words;
+  }
+  return view;
+}
+
+template <class Tree>
+class TreeTracer final : public Tracer {
+ public:
+  TreeTracer(Tree tree, uint64_t bytes) : tree_(std::move(tree)), bytes_(bytes) {}
+  int depth() const override { return tree_.depth(); }
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) const override {
+    return detail::traverse(tree_, origin, direction, tMax);
+  }
+  uint64_t bytes() const override { return bytes_; }
+
+ private:
+  Tree tree_;
+  uint64_t bytes_;
+};
+
+// Owns the view of a mask-pointer DAG encoding.
+class EncodedDagTracer final : public Tracer {
+ public:
+  EncodedDagTracer(std::span<const uint8_t> bytes, int depth)
+      : view_(maskPointerDagView(bytes, depth, alignedLeaves_)), tree_(view_), bytes_(bytes.size()) {}
+  int depth() const override { return tree_.depth(); }
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) const override {
+    return detail::traverse(tree_, origin, direction, tMax);
+  }
+  uint64_t bytes() const override { return bytes_; }
+
+ private:
+  std::vector<uint64_t> alignedLeaves_;
+  DagView view_;
+  DagTree tree_;
+  uint64_t bytes_;
+};
+
+uint64_t dagBytes(const DagView& dag) {
+  uint64_t bytes = dag.leaves.size_bytes();
+  for (auto level : dag.interior) bytes += level.size_bytes();
+  return bytes;
+}
 
 }  // namespace
 
-RayHit traceRay(const DagView& dag, const std::array<double, 3>& o, const std::array<double, 3>& d) {
-  RayHit out;
-  if (dag.interior.empty() || dag.interior[0].empty()) return out;
-  const double size = std::ldexp(1.0, dag.depth);
-  // Enter the grid's box [0, size]^3 (slabs; a zero component keeps the
-  // ray inside or outside its slab for good).
-  double tEnter = 0, tExit = std::numeric_limits<double>::infinity();
-  int enterAxis = -1;
-  for (int a = 0; a < 3; ++a) {
-    if (d[a] == 0) {
-      if (!(o[a] >= 0 && o[a] <= size)) return out;
-      continue;
+RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) {
+  return detail::traverse(DagTree(dag), origin, direction, tMax);
+}
+
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag) {
+  return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag));
+}
+
+std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth) {
+  if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " is out of range");
+  switch (encoding) {
+    case Encoding::PointerSvo:
+      return std::make_unique<TreeTracer<PointerSvoTree>>(PointerSvoTree(bytes, depth), bytes.size());
+    case Encoding::MaskPointerSvo:
+      return std::make_unique<TreeTracer<MaskPointerSvoTree>>(MaskPointerSvoTree(bytes, depth), bytes.size());
+    case Encoding::BreadthFirstSvo: {
+      BreadthFirstSvoTree tree(bytes, depth);
+      const uint64_t total = bytes.size() + tree.indexBytes();
+      return std::make_unique<TreeTracer<BreadthFirstSvoTree>>(std::move(tree), total);
     }
-    double t0 = (0 - o[a]) / d[a], t1 = (size - o[a]) / d[a];
-    if (t0 > t1) std::swap(t0, t1);
-    if (t0 > tEnter) tEnter = t0, enterAxis = a;
-    tExit = std::min(tExit, t1);
+    case Encoding::MaskPointerDag:
+      return std::make_unique<EncodedDagTracer>(bytes, depth);
   }
-  if (!(tEnter <= tExit)) return out;
-  const int64_t last = (int64_t{1} << dag.depth) - 1;
-  std::array<int64_t, 3> v{};
-  for (int a = 0; a < 3; ++a) {
-    double p = o[a] + d[a] * tEnter;
-    if (a == enterAxis) p = d[a] > 0 ? 0 : size;  // exactly on the face it enters
-    // On a cell boundary, the cell the ray goes into.
-    int64_t c = int64_t(std::floor(p));
-    if (double(c) == p && d[a] < 0) --c;
-    v[a] = std::clamp<int64_t>(c, 0, last);
-  }
-  int axis = enterAxis;
-  double t = tEnter;
-  PathCache path(dag);
-  // Each step moves one coordinate on by at least one cube: a ray crosses at
-  // most 3 * 2^depth cubes; the bound only guards against a rounding loop.
-  const uint64_t maxSteps = 4 * 3 * (uint64_t{1} << dag.depth);
-  while (out.steps < maxSteps) {
-    ++out.steps;
-    const Lookup cell = path.lookup(v);
-    if (cell.set) {
-      out.hit = true;
-      out.t = t;
-      out.voxel = v;
-      out.axis = axis < 0 ? 0 : axis;
-      out.normalSign = axis < 0 ? 0 : (d[axis] > 0 ? -1 : 1);
-      return out;
-    }
-    // Leave the empty cube through the face the ray meets first.
-    double tNext = std::numeric_limits<double>::infinity();
-    int exitAxis = -1;
-    for (int a = 0; a < 3; ++a) {
-      if (d[a] == 0) continue;
-      const double boundary = double(d[a] > 0 ? cell.cubeMin[a] + cell.cubeSize : cell.cubeMin[a]);
-      const double ta = (boundary - o[a]) / d[a];
-      if (ta < tNext) tNext = ta, exitAxis = a;
-    }
-    if (exitAxis < 0) return out;
-    const int64_t next = d[exitAxis] > 0 ? cell.cubeMin[exitAxis] + cell.cubeSize : cell.cubeMin[exitAxis] - 1;
-    if (next < 0 || next > last) return out;  // out of the grid
-    t = std::max(t, tNext);
-    // The other coordinates: where the ray is now, kept inside the cube it
-    // leaves, so the step is always to a face neighbour.
-    for (int a = 0; a < 3; ++a) {
-      if (a == exitAxis) continue;
-      int64_t c = int64_t(std::floor(o[a] + d[a] * t));
-      if (double(c) == o[a] + d[a] * t && d[a] < 0) --c;
-      v[a] = std::clamp<int64_t>(c, cell.cubeMin[a], cell.cubeMin[a] + cell.cubeSize - 1);
-    }
-    v[exitAxis] = next;
-    axis = exitAxis;
-  }
-  return out;
+  throw Error(ErrorKind::Usage, "unknown encoding");
 }
 
 }  // namespace svodag

@@ -1,19 +1,24 @@
 #pragma once
-// Rays through the DAG in place (its levels as stored in the .svdag file).
-// A ray walks the grid voxel by voxel, but every empty node it meets is
-// crossed in one step: at each step the ray's current voxel is looked up
-// from the root, and the first empty node on the way down is the cube it
-// leaves next. Steps go to a face-adjacent cube only (a ray through an edge
-// or a corner takes zero-length steps through the neighbours), so no voxel
-// the ray touches is ever skipped, whatever its direction: rays parallel to
-// an axis, starting inside the grid, or grazing faces and edges. A ray that
-// runs exactly in a grid plane x = k (zero x direction) belongs to the cells
-// [k, k+1) on that axis, so a ray along the face between two voxels sees one
-// of them, and a ray along an outer face of a solid sees it on one side only.
+// Rays through the DAG in place (its levels as stored in the .svdag file),
+// and through the seed paper's SVO encodings, by one stack-based traversal
+// (render/traverse.h states its numerics): children front to back, every
+// empty node crossed in one step, 4x4x4 leaves walked as two more 2x2x2
+// levels. Steps go to face neighbours only (a ray through an edge or a
+// corner visits the cubes that touch it there), so no voxel the ray touches
+// is skipped, whatever its direction: rays parallel to an axis, starting
+// inside the grid, or grazing faces and edges. A ray that runs exactly in a
+// grid plane x = k (zero x direction) belongs to the cells [k, k+1) on that
+// axis, so a ray along the face between two voxels sees one of them, and a
+// ray along an outer face of a solid sees it on one side only.
 #include <array>
 #include <cstdint>
+#include <limits>
+#include <memory>
+#include <span>
+#include <string>
 
 #include "core/dag.h"
+#include "formats/encodings.h"
 
 namespace svodag {
 
@@ -23,11 +28,35 @@ struct RayHit {
   std::array<int64_t, 3> voxel{};        // the voxel hit
   int axis = 0;                          // the face it was entered through: normal = -sign(dir[axis]) e_axis
   int normalSign = 0;                    // +1 or -1; 0 when the ray starts inside the voxel
-  uint64_t steps = 0;                    // cubes visited
+  uint64_t steps = 0;                    // traversal steps (children entered or crossed)
 };
+
+constexpr double kNoLimit = std::numeric_limits<double>::infinity();
 
 // Origin and direction in voxel units of the grid (world -> voxel is the
 // file's transform). A direction may have zero components; not all three.
-RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction);
+// Only hits at t <= tMax count (shadow and occlusion rays stop early).
+RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction,
+                double tMax = kNoLimit);
+
+// One structure to trace, whatever its encoding: the renderer takes this.
+class Tracer {
+ public:
+  virtual ~Tracer() = default;
+  virtual int depth() const = 0;
+  virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
+                       double tMax = kNoLimit) const = 0;
+  // Bytes the traversal reads (the encoding, plus any index it needs).
+  virtual uint64_t bytes() const = 0;
+};
+
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag);
+
+// Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
+// which must outlive the tracer and be a valid encoding (decode() checks).
+// The breadth-first SVO stores child masks only; to find a child the tracer
+// keeps a rank index (one u64 per 8 nodes: the children before them), which
+// bytes() counts. Encoding::MaskPointerDag is the .svdag levels again.
+std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth);
 
 }  // namespace svodag

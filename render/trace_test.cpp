@@ -7,11 +7,14 @@
 
 #include <cmath>
 #include <filesystem>
+#include <memory>
+#include <random>
 
 #include "core/voxel_set.h"
 #include "pipeline/reduce.h"
 #include "core/svo.h"
 #include "render/render.h"
+#include "formats/encodings.h"
 
 namespace svodag {
 
@@ -82,7 +85,146 @@ TEST(Trace, DiagonalRaysAndRaysFromInside) {
   EXPECT_FALSE(traceRay(view, {-1, -1, -1}, {-1, 0, 0}).hit);
 }
 
-TEST(Trace, DeepGridsAndAFramedPicture) {
+// The first voxel on a ray by brute force: the least entry time into any set
+// voxel's closed cube (slabs), for rays in general position.
+double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels, const std::array<double, 3>& o,
+                       const std::array<double, 3>& d) {
+  double best = INFINITY;
+  for (const auto& v : voxels) {
+    double t0 = 0, t1 = INFINITY;
+    for (int a = 0; a < 3; ++a) {
+      double lo = (double(v[a]) - o[a]) / d[a], hi = (double(v[a] + 1) - o[a]) / d[a];
+      if (lo > hi) std::swap(lo, hi);
+      t0 = std::max(t0, lo), t1 = std::min(t1, hi);
+    }
+    if (t0 <= t1) best = std::min(best, t0);
+  }
+  return best;
+}
+
+TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
+  // Scattered voxels and a few solid lumps in a 32^3 grid; rays from
+  // outside and from inside, in every direction.
+  std::mt19937_64 random(12345);
+  std::uniform_int_distribution<int> coordinate(0, 31);
+  std::vector<std::array<int64_t, 3>> voxels;
+  std::vector<uint64_t> keys;
+  auto add = [&](int64_t x, int64_t y, int64_t z) {
+    voxels.push_back({x, y, z});
+    keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+  };
+  for (int i = 0; i < 60; ++i) add(coordinate(random), coordinate(random), coordinate(random));
+  for (int x = 20; x < 26; ++x)
+    for (int y = 3; y < 9; ++y)
+      for (int z = 10; z < 13; ++z) add(x, y, z);
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  const VoxelSet set = voxelSetFromKeys(5, keys);
+  const Svo svo = buildSvo(set);
+  const Dag dag = reduceToDag(svo);
+  const DagView view = dag.view();
+  std::vector<std::vector<uint8_t>> encoded;
+  std::vector<std::unique_ptr<Tracer>> tracers;
+  tracers.push_back(makeDagTracer(view));
+  encoded.push_back(encodePointerSvo(svo));
+  tracers.push_back(makeEncodedTracer(Encoding::PointerSvo, encoded.back(), 5));
+  encoded.push_back(encodeMaskPointerSvo(svo));
+  tracers.push_back(makeEncodedTracer(Encoding::MaskPointerSvo, encoded.back(), 5));
+  encoded.push_back(encodeBreadthFirstSvo(svo));
+  tracers.push_back(makeEncodedTracer(Encoding::BreadthFirstSvo, encoded.back(), 5));
+  encoded.push_back(encodeMaskPointerDag(view));
+  tracers.push_back(makeEncodedTracer(Encoding::MaskPointerDag, encoded.back(), 5));
+  std::uniform_real_distribution<double> position(-20, 52), unit(-1, 1);
+  int hits = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const std::array<double, 3> o = {position(random), position(random), position(random)};
+    std::array<double, 3> d = {unit(random), unit(random), unit(random)};
+    if (i % 2 == 0) {  // half of them aimed near a set voxel
+      const auto& v = voxels[size_t(random() % voxels.size())];
+      for (int a = 0; a < 3; ++a) d[a] = double(v[a]) + 0.5 + 0.8 * unit(random) - o[a];
+    }
+    const double expected = bruteForceEntry(voxels, o, d);
+    const RayHit h = traceRay(view, o, d);
+    ASSERT_EQ(h.hit, std::isfinite(expected)) << i;
+    if (h.hit) {
+      ++hits;
+      ASSERT_NEAR(h.t, expected, 1e-9) << i;
+      // The point of entry lies on the voxel's closed cube.
+      for (int a = 0; a < 3; ++a) {
+        const double p = o[a] + d[a] * h.t;
+        EXPECT_GE(p, double(h.voxel[a]) - 1e-9);
+        EXPECT_LE(p, double(h.voxel[a] + 1) + 1e-9);
+      }
+    }
+    for (const auto& tracer : tracers) {
+      const RayHit e = tracer->trace(o, d);
+      ASSERT_EQ(e.hit, h.hit);
+      ASSERT_EQ(e.t, h.t);
+      ASSERT_EQ(e.voxel, h.voxel);
+      ASSERT_EQ(e.axis, h.axis);
+      ASSERT_EQ(e.steps, h.steps);
+    }
+    // A limit short of the hit makes it a miss; at the hit it still hits.
+    if (h.hit && h.t > 0) {
+      EXPECT_FALSE(traceRay(view, o, d, h.t * 0.999).hit);
+      EXPECT_TRUE(traceRay(view, o, d, h.t).hit);
+    }
+  }
+  EXPECT_GT(hits, 8000);
+  // The breadth-first tracer pays for its rank index; the others trace
+  // their bytes as they are.
+  EXPECT_EQ(tracers[1]->bytes(), encoded[0].size());
+  EXPECT_GT(tracers[3]->bytes(), encoded[2].size());
+}
+
+TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
+  // Voxels (3,4,z) and (4,3,z) touch along the edge x = y = 4; (3,3) and
+  // (4,4) are empty. A ray along (1,1,0) through that edge passes between
+  // them diagonally; it must still see one of them (6-connected walk).
+  std::vector<uint64_t> keys;
+  for (uint32_t z = 0; z < 8; ++z) {
+    keys.push_back(mortonEncode({3, 4, z}));
+    keys.push_back(mortonEncode({4, 3, z}));
+  }
+  std::sort(keys.begin(), keys.end());
+  const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(3, keys)));
+  const RayHit h = traceRay(dag.view(), {1, 1, 2.5}, {1, 1, 0});
+  ASSERT_TRUE(h.hit);
+  EXPECT_EQ(h.t, 3);
+  EXPECT_TRUE((h.voxel == std::array<int64_t, 3>{3, 4, 2} || h.voxel == std::array<int64_t, 3>{4, 3, 2}));
+  // The same where the two planes belong to different levels: x = 4 is the
+  // root's mid-plane, y = 2 that of the node the ray enters after it.
+  std::vector<uint64_t> stair;
+  for (uint32_t z = 0; z < 8; ++z) {
+    stair.push_back(mortonEncode({3, 2, z}));
+    stair.push_back(mortonEncode({4, 1, z}));
+  }
+  std::sort(stair.begin(), stair.end());
+  const Dag stairDag = reduceToDag(buildSvo(voxelSetFromKeys(3, stair)));
+  const RayHit s = traceRay(stairDag.view(), {1.5, -0.5, 2.5}, {1, 1, 0});
+  ASSERT_TRUE(s.hit);
+  EXPECT_EQ(s.t, 2.5);
+  EXPECT_TRUE((s.voxel == std::array<int64_t, 3>{3, 2, 2} || s.voxel == std::array<int64_t, 3>{4, 1, 2}));
+  // And through a corner in 3D: voxels around the point (4,4,4) that touch
+  // it only at that point or along edges.
+  std::vector<uint64_t> corner = {mortonEncode({4, 3, 3})};
+  const Dag one = reduceToDag(buildSvo(voxelSetFromKeys(3, corner)));
+  const RayHit c = traceRay(one.view(), {1, 1, 1}, {1, 1, 1});
+  ASSERT_TRUE(c.hit);
+  EXPECT_EQ(c.t, 3);
+  EXPECT_EQ(c.voxel, (std::array<int64_t, 3>{4, 3, 3}));
+  // Starting on a plane, the ray is in the cell it goes into: from x = 4
+  // towards -x it is in the empty column x = 3 (and misses); towards +x it
+  // starts inside the set voxel (4,3,2).
+  EXPECT_FALSE(traceRay(dag.view(), {4, 3.5, 2.5}, {-1, 0, 0}).hit);
+  const RayHit start = traceRay(dag.view(), {4, 3.5, 2.5}, {1, 0, 0});
+  ASSERT_TRUE(start.hit);
+  EXPECT_EQ(start.t, 0);
+  EXPECT_EQ(start.normalSign, 0);
+  EXPECT_EQ(start.voxel, (std::array<int64_t, 3>{4, 3, 2}));
+}
+
+TEST(Trace, DeepGrids) {
   // Depth 20: a single 4^3 brick deep in a 2^20 grid, found by every ray
   // aimed at its face.
   std::vector<uint64_t> keys;
@@ -97,23 +239,6 @@ TEST(Trace, DeepGridsAndAFramedPicture) {
     if (!h.hit) continue;
     EXPECT_EQ(h.voxel[2], base);
   }
-  // A picture of a cube: the centre pixel hits, the corners do not, and
-  // only primary rays were traced.
-  const Dag cube = cubeDag(6, 16, 48);
-  RenderOptions o;
-  o.width = o.height = 64;
-  RenderStats stats;
-  const Image image = renderDag(cube.view(), o, &stats);
-  EXPECT_EQ(stats.primaryRays, 64u * 64u);
-  EXPECT_GT(stats.hits, 64u * 64u / 8);
-  EXPECT_LT(stats.hits, 64u * 64u);
-  const auto pixel = [&](int x, int y) { return image.rgb[(size_t(y) * 64 + size_t(x)) * 3]; };
-  EXPECT_NE(pixel(32, 32), 28);
-  EXPECT_EQ(pixel(0, 0), 28);
-  const std::string png = (std::filesystem::temp_directory_path() / ("svodag-trace-" + std::to_string(::getpid()) + ".png")).string();
-  writeImage(image, png);
-  EXPECT_GT(std::filesystem::file_size(png), 100u);
-  std::filesystem::remove(png);
 }
 
 }  // namespace svodag
