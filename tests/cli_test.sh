@@ -143,4 +143,33 @@ set -e
 "$svodag" render "$work/a.svdag" -o "$work/a.png" --width 96 --height 64 2>"$work/err" || fail "render: $(cat "$work/err")"
 grep -q "96x64, primary 6144 rays" "$work/err" && grep -q "shadow 0 rays" "$work/err" || fail "render's ray counts: $(cat "$work/err")"
 [ "$(head -c 8 "$work/a.png" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || fail "render did not write a PNG"
+# render a scene: the path of the DAG is relative to the scene; the effects
+# it lists, and only those, are traced (one shadow ray per lit hit at most,
+# 4 AO rays per hit); EXR gets depth, normal and coverage channels
+cat >"$work/scene.json" <<'JSON'
+{"dag": "a.svdag", "camera": {"fit": true, "azimuth": 120, "elevation": 30}, "width": 80, "height": 60,
+ "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]}, "ao": {"samples": 4, "radius": 3}}}
+JSON
+"$svodag" render "$work/scene.json" -o "$work/scene.exr" 2>"$work/err" || fail "render scene: $(cat "$work/err")"
+hits=$(sed -n 's/.*primary 4800 rays (\([0-9]*\) hit).*/\1/p' "$work/err")
+[ -n "$hits" ] && [ "$hits" -gt 0 ] || fail "scene render's counts: $(cat "$work/err")"
+shadow=$(sed -n 's/.*shadow \([0-9]*\) rays.*/\1/p' "$work/err")
+[ "$shadow" -gt 0 ] && [ "$shadow" -le "$hits" ] || fail "shadow rays $shadow for $hits hits"
+grep -q "ao $((4 * hits)) rays" "$work/err" || fail "AO rays are not 4 per hit: $(cat "$work/err")"
+if command -v iinfo >/dev/null; then
+  iinfo -v "$work/scene.exr" >"$work/exr" 2>&1
+  grep -q "80 x   60, 8 channel, float" "$work/exr" && grep -q "channel list: R, G, B, A, Z, N.x, N.y, N.z" "$work/exr" ||
+    fail "EXR channels: $(cat "$work/exr")"
+fi
+# a scene sets size and camera itself; a bad scene names the file and key
+set +e
+"$svodag" render "$work/scene.json" -o "$work/x.png" --width 10 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q "scene.json: a scene file sets the image size" "$work/err" || fail "scene with --width: $code $(cat "$work/err")"
+echo '{"dag": "a.svdag", "effects": {"ao": {"samples": -1}}}' >"$work/bad.json"
+set +e
+"$svodag" render "$work/bad.json" -o "$work/x.png" 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q "bad.json: effects.ao.samples: must be in 1 .. 4096" "$work/err" || fail "bad scene: $code $(cat "$work/err")"
+[ ! -e "$work/x.png" ] || fail "a failed render left a picture"
 echo "cli_test: all checks passed"

@@ -1,0 +1,211 @@
+// Rays per second through the DAG, the seed's SVO encodings, OpenVDB's ray
+// intersector (same voxels) and Embree (the original triangles), with the
+// same camera in the same run; and what each effect costs per frame.
+//   trace_bench SCAN... --depths 12,14,16 --cache DIR [--size 1024] [--threads 2]
+//               [--svo-max-depth 14] [--pictures DIR]
+// Prints Markdown tables (bench/trace/run.sh puts them in docs/tracing.md).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "bench/common/depth_list.h"
+#include "bench/trace/peers.h"
+#include "core/dag.h"
+#include "core/svo.h"
+#include "formats/encodings.h"
+#include "formats/mesh/mesh.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "render/render.h"
+#include "render/trace.h"
+
+namespace svodag::bench {
+namespace {
+
+struct Options {
+  std::vector<std::string> scans;
+  std::vector<int> depths{12, 14, 16};
+  std::string cache = "/tmp/svodag-trace-bench";
+  std::string pictures;
+  int size = 1024;
+  int threads = 2;
+  int svoMaxDepth = 14;
+};
+
+// One frame's time and rays: the best of `repeat` runs.
+struct Frame {
+  double seconds = 0;
+  RenderStats stats;
+};
+
+Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Scene& scene, int repeat,
+                  Image* keep = nullptr) {
+  Frame best;
+  best.seconds = INFINITY;
+  for (int i = 0; i < repeat; ++i) {
+    RenderStats stats;
+    Image image = render(tracer, transform, box, scene, &stats);
+    if (stats.seconds < best.seconds) best = {stats.seconds, stats};
+    if (keep && i == 0) *keep = std::move(image);
+  }
+  return best;
+}
+
+Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
+  Scene scene;
+  scene.width = scene.height = o.size;
+  scene.threads = o.threads;
+  if (shadows) scene.effects.shadowSun = Vec3{0.3, 1.0, 0.2}, scene.effects.light = *scene.effects.shadowSun;
+  if (aoSamples > 0) scene.effects.ao = AmbientOcclusion{aoSamples, 8};
+  return scene;
+}
+
+// Mrays/s of each kind of ray: primary from the shading-only frame, shadow
+// and AO from what they add to it.
+struct RayRates {
+  double primary = 0, shadow = 0, ao = 0;
+  uint64_t hits = 0;
+};
+
+RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Options& o) {
+  const Frame shading = renderFrame(tracer, transform, box, sceneWith(o, false, 0), 3);
+  const Frame shadows = renderFrame(tracer, transform, box, sceneWith(o, true, 0), 3);
+  const Frame ao = renderFrame(tracer, transform, box, sceneWith(o, true, 16), 1);
+  RayRates r;
+  r.primary = double(shading.stats.primaryRays) / shading.seconds / 1e6;
+  r.shadow = double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
+  r.ao = double(ao.stats.aoRays) / std::max(1e-9, ao.seconds - shadows.seconds) / 1e6;
+  r.hits = shading.stats.hits;
+  return r;
+}
+
+std::string mega(double bytes) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.1f MB", bytes / 1e6);
+  return text;
+}
+
+int run(const Options& o) {
+  std::filesystem::create_directories(o.cache);
+  std::string speedRows, peerRows, effectRows;
+  for (const std::string& scan : o.scans) {
+    const std::string name = std::filesystem::path(scan).stem().string();
+    const TriangleMesh mesh = readMesh(scan);
+    const EmbreePeer embree(mesh);
+    for (int depth : o.depths) {
+      const std::string dagPath = o.cache + "/" + name + "-d" + std::to_string(depth) + ".svdag";
+      if (!std::filesystem::exists(dagPath)) {
+        BuildOptions build;
+        build.inputs = {scan};
+        build.output = dagPath;
+        build.depth = depth;
+        build.threads = o.threads;
+        svodag::build(build);
+      }
+      const SvdagFile file = SvdagFile::open(dagPath);
+      const DagView& dag = file.contents().dag;
+      const WorldTransform& transform = file.contents().transform;
+      const Box box = occupiedBox(dag);
+      const std::string grid = name + " | " + std::to_string(1 << depth) + "³";
+      std::fprintf(stderr, "trace_bench: %s depth %d\n", name.c_str(), depth);
+
+      // The DAG, and what each effect costs on it.
+      const auto dagTracer = makeDagTracer(dag);
+      const RayRates dagRates = measure(*dagTracer, transform, box, o);
+      auto row = [&](const std::string& structure, uint64_t bytes, const RayRates& r) {
+        char text[256];
+        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | %.1f | %.1f |\n", grid.c_str(), structure.c_str(),
+                      mega(double(bytes)).c_str(), r.primary, r.shadow, r.ao);
+        speedRows += text;
+      };
+      row("DAG (.svdag)", dagTracer->bytes(), dagRates);
+      {
+        std::string cells;
+        const int aoSamples[] = {0, 0, 4, 16, 64};
+        for (int i = 0; i < 5; ++i) {
+          Image picture;
+          const bool keep = !o.pictures.empty() && i == 3;
+          const Frame f = renderFrame(*dagTracer, transform, box, sceneWith(o, i > 0, aoSamples[i]), i < 2 ? 3 : 1, keep ? &picture : nullptr);
+          char text[64];
+          std::snprintf(text, sizeof text, " %.0f ms |", f.seconds * 1e3);
+          cells += text;
+          if (keep) {
+            std::filesystem::create_directories(o.pictures);
+            writeImage(picture, o.pictures + "/" + name + "-d" + std::to_string(depth) + ".png");
+          }
+        }
+        effectRows += "| " + grid + " |" + cells + "\n";
+      }
+      // The seed's SVO encodings, from the same voxels.
+      if (depth <= o.svoMaxDepth) {
+        const Svo svo = buildSvo(decodeDag(dag));
+        for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
+          std::vector<uint8_t> bytes = e == Encoding::PointerSvo       ? encodePointerSvo(svo)
+                                       : e == Encoding::MaskPointerSvo ? encodeMaskPointerSvo(svo)
+                                                                       : encodeBreadthFirstSvo(svo);
+          const auto tracer = makeEncodedTracer(e, bytes, depth);
+          row(encodingName(e), tracer->bytes(), measure(*tracer, transform, box, o));
+        }
+      }
+      // The peers, primary rays from the same camera.
+      const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, box);
+      const VdbPeer vdb(decodeDag(dag));
+      PeerResult vdbPrimary = vdb.tracePrimary(camera, o.threads);
+      PeerResult embreePrimary = embree.tracePrimary(camera, transform, o.threads);
+      PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
+      for (int i = 0; i < 2; ++i) {  // best of 3
+        const PeerResult v = vdb.tracePrimary(camera, o.threads), e = embree.tracePrimary(camera, transform, o.threads);
+        if (v.seconds < vdbPrimary.seconds) vdbPrimary = v;
+        if (e.seconds < embreePrimary.seconds) embreePrimary = e;
+      }
+      const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
+      const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
+      const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
+      char text[512];
+      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | **%.1f×** | %.1f | **%.2f×** | %.1f / %.1f | %llu / %llu / %llu |\n",
+                    grid.c_str(), dagRates.primary, vdbRate, dagRates.primary / vdbRate, embreeRate, dagRates.primary / embreeRate,
+                    dagRates.shadow, embreeShadowRate, static_cast<unsigned long long>(dagRates.hits),
+                    static_cast<unsigned long long>(vdbPrimary.hits), static_cast<unsigned long long>(embreePrimary.hits));
+      peerRows += text;
+    }
+  }
+  std::printf("## Rays per second on %d threads, %dx%d\n\n", o.threads, o.size, o.size);
+  std::printf("Mrays/s. Primary: the shading-only frame; shadow and AO (16 samples, radius 8 voxels): the time they add to it.\n\n");
+  std::printf("| scan | grid | structure | bytes traced | primary | shadow | AO |\n|---|---|---|---|---|---|---|\n%s\n", speedRows.c_str());
+  std::printf("## Against OpenVDB and Embree (primary rays, same camera)\n\n");
+  std::printf("| scan | grid | DAG Mrays/s | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
+              "|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
+  std::printf("## What each effect costs (DAG, time per frame)\n\n");
+  std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s", effectRows.c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace svodag::bench
+
+int main(int argc, char** argv) {
+  svodag::bench::Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--depths") o.depths = svodag::bench::parseDepthList(value());
+    else if (a == "--cache") o.cache = value();
+    else if (a == "--pictures") o.pictures = value();
+    else if (a == "--size") o.size = std::stoi(value());
+    else if (a == "--threads") o.threads = std::stoi(value());
+    else if (a == "--svo-max-depth") o.svoMaxDepth = std::stoi(value());
+    else o.scans.push_back(a);
+  }
+  try {
+    return svodag::bench::run(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "trace_bench: %s\n", e.what());
+    return 1;
+  }
+}

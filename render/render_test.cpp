@@ -1,0 +1,272 @@
+// Pictures of voxelized boxes checked pixel by pixel against geometry worked
+// out by hand (slabs): every pixel that must hit does, at the right depth,
+// from axis-aligned, 45 degree and diagonal views; shadows and ambient
+// occlusion where they must be and nowhere else; only the effects a scene
+// lists are traced; scene files are checked key by key.
+#include "render/render.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <optional>
+
+#include "core/error.h"
+#include "core/morton.h"
+#include "core/svo.h"
+#include "core/voxel_set.h"
+#include "pipeline/reduce.h"
+
+namespace svodag {
+
+namespace {
+
+struct Solid {
+  std::array<int64_t, 3> lo, hi;  // voxels [lo, hi)
+};
+
+Dag dagOf(int depth, const std::vector<Solid>& solids) {
+  std::vector<uint64_t> keys;
+  for (const Solid& s : solids)
+    for (int64_t x = s.lo[0]; x < s.hi[0]; ++x)
+      for (int64_t y = s.lo[1]; y < s.hi[1]; ++y)
+        for (int64_t z = s.lo[2]; z < s.hi[2]; ++z) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  return reduceToDag(buildSvo(voxelSetFromKeys(depth, keys)));
+}
+
+// Where the ray o + t d (t >= 0) is inside the box [lo, hi] grown by
+// `grow` on every side: [t0, t1], or nothing.
+std::optional<std::pair<double, double>> slabs(const Vec3& o, const Vec3& d, const std::array<int64_t, 3>& lo,
+                                               const std::array<int64_t, 3>& hi, double grow) {
+  double t0 = 0, t1 = INFINITY;
+  for (size_t a = 0; a < 3; ++a) {
+    const double l = double(lo[a]) - grow, h = double(hi[a]) + grow;
+    if (d[a] == 0) {
+      if (!(o[a] > l && o[a] < h)) return std::nullopt;
+      continue;
+    }
+    double ta = (l - o[a]) / d[a], tb = (h - o[a]) / d[a];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta), t1 = std::min(t1, tb);
+  }
+  if (t0 > t1) return std::nullopt;
+  return std::make_pair(t0, t1);
+}
+
+Scene lookAt(const Vec3& position, const Vec3& target, const Vec3& up, int size) {
+  Scene scene;
+  scene.camera.fit = false;
+  scene.camera.position = position, scene.camera.target = target, scene.camera.up = up;
+  scene.width = scene.height = size;
+  return scene;
+}
+
+size_t pixelOf(const Image& image, int x, int y) { return size_t(y) * size_t(image.width) + size_t(x); }
+
+}  // namespace
+
+TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
+  const Solid cube{{16, 16, 16}, {48, 48, 48}};
+  const Dag dag = dagOf(6, {cube});
+  const auto tracer = makeDagTracer(dag.view());
+  const WorldTransform identity;
+  const Box box = occupiedBox(dag.view());
+  // Odd image sizes: the middle row and column are rays with exactly zero
+  // components, parallel to the cube's faces.
+  const std::vector<Scene> views = {
+      lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 65),     // straight down -z
+      lookAt({32, 200, 32}, {32, 32, 32}, {0, 0, 1}, 65),     // straight down -y
+      lookAt({152, 32, 152}, {32, 32, 32}, {0, 1, 0}, 65),    // 45 degrees in xz
+      lookAt({132, 132, 132}, {32, 32, 32}, {0, 1, 0}, 67),   // along the diagonal
+      lookAt({-40, 10, 60}, {32, 32, 32}, {0, 1, 0}, 63),     // from below and behind
+  };
+  for (size_t v = 0; v < views.size(); ++v) {
+    const Scene& scene = views[v];
+    RenderStats stats;
+    const Image image = render(*tracer, identity, box, scene, &stats);
+    const CameraRays camera = cameraRays(scene, identity, box);
+    uint64_t mustHit = 0, mustMiss = 0;
+    for (int y = 0; y < scene.height; ++y)
+      for (int x = 0; x < scene.width; ++x) {
+        const Vec3 d = camera.direction(x, y);
+        const size_t p = pixelOf(image, x, y);
+        const auto inner = slabs(camera.eye, d, cube.lo, cube.hi, -1e-7);
+        if (inner && inner->second - inner->first > 1e-7) {
+          ++mustHit;
+          ASSERT_EQ(image.alpha[p], 1) << "view " << v << " pixel " << x << "," << y;
+          const auto exact = slabs(camera.eye, d, cube.lo, cube.hi, 0);
+          EXPECT_NEAR(image.depth[p], exact->first, 1e-3) << "view " << v << " pixel " << x << "," << y;
+          EXPECT_FALSE(std::isnan(image.rgb[p * 3]));
+        } else if (!slabs(camera.eye, d, cube.lo, cube.hi, 1e-7)) {
+          ++mustMiss;
+          ASSERT_EQ(image.alpha[p], 0) << "view " << v << " pixel " << x << "," << y;
+          EXPECT_TRUE(std::isinf(image.depth[p]));
+        }
+      }
+    EXPECT_GT(mustHit, uint64_t(scene.width) * uint64_t(scene.height) / 10) << v;
+    EXPECT_GT(mustMiss, 0u) << v;
+    EXPECT_EQ(stats.shadowRays, 0u);
+    EXPECT_EQ(stats.aoRays, 0u);
+  }
+}
+
+TEST(Render, ShadowsFallWhereTheSunIsBlockedAndOnlyWhenAskedFor) {
+  // A floor slab with a tower on it; the sun low in +x casts the tower's
+  // shadow towards -x. Seen from above, every floor pixel is checked.
+  const Solid floor{{0, 0, 0}, {64, 2, 64}}, tower{{24, 2, 24}, {40, 18, 40}};
+  const Dag dag = dagOf(6, {floor, tower});
+  const auto tracer = makeDagTracer(dag.view());
+  const WorldTransform identity;
+  const Box box = occupiedBox(dag.view());
+  Scene scene = lookAt({32.3, 150, 32.7}, {32.3, 0, 32.7}, {0, 0, -1}, 97);
+  const Vec3 sun{1, 1, 0};
+  scene.effects.shadowSun = sun;
+  scene.effects.light = sun;
+  RenderStats stats;
+  const Image image = render(*tracer, identity, box, scene, &stats);
+  const CameraRays camera = cameraRays(scene, identity, box);
+  const double s = 1 / std::sqrt(2.0);
+  const Vec3 toSun{s, s, 0};
+  uint64_t floorPixels = 0, shadowed = 0, facingSun = 0;
+  const float lit = float(0.86 * (0.22 + 0.78 * s)), dark = float(0.86 * 0.22);
+  for (int y = 0; y < scene.height; ++y)
+    for (int x = 0; x < scene.width; ++x) {
+      const size_t p = pixelOf(image, x, y);
+      if (image.alpha[p] == 0) continue;
+      const Vec3 n{image.normal[p * 3], image.normal[p * 3 + 1], image.normal[p * 3 + 2]};
+      if (n[0] * toSun[0] + n[1] * toSun[1] + n[2] * toSun[2] > 0) ++facingSun;
+      const Vec3 d = camera.direction(x, y);
+      const double t = image.depth[p];
+      const Vec3 at{camera.eye[0] + d[0] * t, camera.eye[1] + d[1] * t, camera.eye[2] + d[2] * t};
+      if (std::abs(at[1] - 2) > 1e-4 || n[1] != 1) continue;  // the floor's top (depth is a float)
+      ++floorPixels;
+      const auto blocked = slabs(at, toSun, tower.lo, tower.hi, -1e-3);
+      const bool mustBeDark = blocked && blocked->second - blocked->first > 1e-3;
+      const bool mustBeLit = !slabs(at, toSun, tower.lo, tower.hi, 1e-3);
+      if (mustBeDark) {
+        ++shadowed;
+        EXPECT_NEAR(image.rgb[p * 3], dark, 1e-6) << x << "," << y;
+      }
+      if (mustBeLit) {
+        EXPECT_NEAR(image.rgb[p * 3], lit, 1e-6) << x << "," << y;
+      }
+    }
+  EXPECT_GT(floorPixels, 2000u);
+  EXPECT_GT(shadowed, 200u);
+  // One shadow ray per hit that faces the sun; none otherwise.
+  EXPECT_EQ(stats.shadowRays, facingSun);
+  EXPECT_EQ(stats.aoRays, 0u);
+}
+
+TEST(Render, AmbientOcclusionDarkensCornersOnlyAndIsTheSameOnAnyThreadCount) {
+  const Solid floor{{0, 0, 0}, {64, 2, 64}}, tower{{24, 2, 24}, {40, 18, 40}};
+  const Dag dag = dagOf(6, {floor, tower});
+  const auto tracer = makeDagTracer(dag.view());
+  const WorldTransform identity;
+  const Box box = occupiedBox(dag.view());
+  Scene scene = lookAt({32.3, 150, 32.7}, {32.3, 0, 32.7}, {0, 0, -1}, 161);
+  scene.effects.shading = Shading::Normal;  // green = the sky seen by a floor pixel
+  scene.effects.ao = AmbientOcclusion{16, 4};
+  scene.threads = 1;
+  RenderStats stats;
+  const Image image = render(*tracer, identity, box, scene, &stats);
+  const CameraRays camera = cameraRays(scene, identity, box);
+  uint64_t open = 0, corner = 0;
+  double nearSky = 0;
+  for (int y = 0; y < scene.height; ++y)
+    for (int x = 0; x < scene.width; ++x) {
+      const size_t p = pixelOf(image, x, y);
+      if (image.alpha[p] == 0 || image.normal[p * 3 + 1] != 1) continue;
+      const Vec3 d = camera.direction(x, y);
+      const double t = image.depth[p];
+      const double px = camera.eye[0] + d[0] * t, py = camera.eye[1] + d[1] * t, pz = camera.eye[2] + d[2] * t;
+      if (std::abs(py - 2) > 1e-4) continue;
+      // Distance from the tower's footprint, in the floor plane.
+      const double dx = std::max({24 - px, 0.0, px - 40}), dz = std::max({24 - pz, 0.0, pz - 40});
+      const double away = std::sqrt(dx * dx + dz * dz);
+      if (away > 4.001) {
+        ++open;
+        EXPECT_EQ(image.rgb[p * 3 + 1], 1.0f) << x << "," << y;
+      }
+      if (away < 2) {  // nearer than about 1 voxel is hidden by the tower from up here
+        ++corner;
+        nearSky += image.rgb[p * 3 + 1];
+      }
+    }
+  // Beside a wall 16 voxels high, a good part of the hemisphere within 4
+  // voxels is blocked (each pixel has only 16 samples: the mean says it).
+  EXPECT_LT(nearSky / double(corner), 0.9);
+  EXPECT_GT(open, 1000u);
+  EXPECT_GT(corner, 20u);
+  EXPECT_EQ(stats.aoRays, 16 * stats.hits);
+  EXPECT_EQ(stats.shadowRays, 0u);
+  scene.threads = 2;
+  const Image again = render(*tracer, identity, box, scene);
+  EXPECT_EQ(again.rgb, image.rgb);
+}
+
+TEST(Render, ScenesAreReadKeyByKey) {
+  const Scene s = parseScene(R"({"dag": "bunny.svdag", "camera": "fit", "width": 320, "height": 200,
+      "effects": {"shading": "depth", "shadows": {"sun": [0.3, 1, 0.2]}, "ao": {"samples": 16, "radius": 8}}})",
+                             "scene.json", "/data/scenes");
+  EXPECT_EQ(s.dag, "/data/scenes/bunny.svdag");
+  EXPECT_EQ(s.width, 320);
+  EXPECT_EQ(s.height, 200);
+  EXPECT_TRUE(s.camera.fit);
+  EXPECT_EQ(s.effects.shading, Shading::Depth);
+  ASSERT_TRUE(s.effects.shadowSun);
+  EXPECT_EQ((*s.effects.shadowSun)[2], 0.2);
+  ASSERT_TRUE(s.effects.ao);
+  EXPECT_EQ(s.effects.ao->samples, 16);
+  const Scene plain = parseScene(R"({"dag": "/abs/x.svdag"})", "scene.json", "/data");
+  EXPECT_EQ(plain.dag, "/abs/x.svdag");
+  EXPECT_FALSE(plain.effects.shadowSun);
+  EXPECT_FALSE(plain.effects.ao);
+  const Scene look = parseScene(R"({"dag": "x.svdag", "camera": {"position": [1, 2, 3], "target": [0, 0, 0], "fov": 45}})", "s.json", "");
+  EXPECT_FALSE(look.camera.fit);
+  EXPECT_EQ(look.camera.fovDegrees, 45);
+
+  auto error = [](const std::string& json) {
+    try {
+      parseScene(json, "scene.json", "");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"glow": 1}})"), "scene.json: effects.glow: unknown key");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"ao": {"samples": 0}}})"), "scene.json: effects.ao.samples: must be in 1 .. 4096");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"shading": "phong"}})"),
+            "scene.json: effects.shading: expected \"lambert\", \"normal\" or \"depth\"");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "width": 0})"), "scene.json: width: must be in 1 .. 16384");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"shadows": {"sun": [0, 0, 0]}}})"), "scene.json: effects.shadows.sun: must not be zero");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [0, 5, 0], "target": [0, 0, 0]}})"),
+            "scene.json: camera.up: is parallel to the view direction");
+  EXPECT_EQ(error(R"({"width": 10})"), "scene.json: dag: expected the path of a .svdag file");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
+            "scene.json: camera.up[2]: expected a number");
+  EXPECT_NE(error(R"({"dag": "a.svdag",)").find("scene.json: not JSON: byte"), std::string::npos);
+}
+
+TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
+  const Dag dag = dagOf(5, {{{8, 8, 8}, {24, 24, 24}}});
+  const auto tracer = makeDagTracer(dag.view());
+  Scene scene;
+  scene.width = scene.height = 32;
+  const Image image = render(*tracer, WorldTransform{}, occupiedBox(dag.view()), scene);
+  const auto dir = std::filesystem::temp_directory_path() / ("svodag-render-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  for (const char* name : {"a.png", "a.exr"}) {
+    writeImage(image, (dir / name).string());
+    EXPECT_GT(std::filesystem::file_size(dir / name), 100u) << name;
+  }
+  EXPECT_THROW(writeImage(image, (dir / "a.unknown-format").string()), Error);
+  EXPECT_THROW(writeImage(image, (dir / "missing" / "a.png").string()), Error);
+  // Nothing but the two pictures: no temporary left behind.
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()), 2);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace svodag
