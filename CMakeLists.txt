@@ -29,7 +29,8 @@ add_subdirectory(core)        # svodag::core     voxel coordinates, voxel sets, 
 add_subdirectory(formats)     # svodag::formats  bytes on disk: meshes, .svdag, SVO encodings, OpenVDB
 add_subdirectory(pipeline)    # svodag::pipeline voxelize, octree, reduce, build driver
 add_subdirectory(render)      # svodag::render   ray traversal of the DAG, pictures
-add_subdirectory(apps)        # the svodag command line
+add_subdirectory(service)     # svodag::service  svodag-serve: HTTP, the DAG catalogue, build jobs
+add_subdirectory(apps)        # the svodag command line and svodag-serve
 
 enable_testing()
 add_subdirectory(tests)

@@ -84,7 +84,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   Scene scene;
   if (std::filesystem::path(in).extension() == ".json") {
     if (viewOptionsGiven)
-      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave out --width, --height, --azimuth, --elevation");
+      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave out --width, --height, --azimuth, --elevation, --lod");
     scene = readScene(in);
   } else {
     scene = std::move(defaults);
@@ -95,7 +95,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   const SvdagFile file = SvdagFile::open(scene.dag);
   const auto tracer = makeDagTracer(file.contents().dag);
   RenderStats stats;
-  const Image image = render(*tracer, file.contents().transform, occupiedBox(file.contents().dag), scene, &stats);
+  const Image image = render(*tracer, file.contents().transform, scene, &stats);
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
   std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
@@ -220,6 +220,8 @@ int main(int argc, char** argv) {
   auto* heightOpt = renderCmd->add_option("--height", renderDefaults.height, "pixels (default 1024)");
   auto* azimuthOpt = renderCmd->add_option("--azimuth", renderDefaults.camera.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
   auto* elevationOpt = renderCmd->add_option("--elevation", renderDefaults.camera.elevationDegrees, "camera elevation in degrees (default 20)");
+  auto* lodOpt = renderCmd->add_option("--lod", renderDefaults.lodPixels,
+                                       "stop primary rays at cubes no wider than this many pixels (default 0: every ray to its voxel)");
   renderCmd->add_option("-t,--threads", renderThreads, "threads (default: one per core)");
   renderCmd->add_flag("-f,--force", force, "replace the output if it exists");
   auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
@@ -246,7 +248,7 @@ int main(int argc, char** argv) {
     if (*statsCmd) return runStats(path, json);
     if (*exportCmd) return runExportVdb(in, out, force);
     if (*renderCmd)
-      return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() > 0,
+      return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() + lodOpt->count() > 0,
                        renderThreads, force);
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {

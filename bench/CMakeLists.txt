@@ -5,3 +5,8 @@ target_link_libraries(voxelize_bench PRIVATE svodag::pipeline svodag::formats Op
 add_executable(accuracy_bench accuracy/accuracy_bench.cpp)
 target_link_libraries(accuracy_bench PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json)
 add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh
+
+# Ray tracing against Embree (triangles) and OpenVDB (voxels): bench/trace/run.sh.
+find_package(embree 3 REQUIRED)
+add_executable(trace_bench trace/trace_bench.cpp trace/embree_peer.cpp trace/vdb_peer.cpp)
+target_link_libraries(trace_bench PRIVATE svodag::render svodag::pipeline svodag::formats embree OpenVDB::openvdb Threads::Threads)

@@ -7,6 +7,7 @@
 #include <signal.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <memory>
@@ -153,6 +154,18 @@ void AtomicFileWriter::commit() {
     ::fsync(dirFd);
     ::close(dirFd);
   }
+}
+
+std::string hex64(uint64_t value) {
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(value));
+  return text;
+}
+
+uint64_t parseHex64(const std::string& text, const std::string& what) {
+  if (text.empty() || text.size() > 16 || text.find_first_not_of("0123456789abcdef") != std::string::npos)
+    throw Error(ErrorKind::Format, what + ": expected 16 hex digits, found '" + text + "'");
+  return std::stoull(text, nullptr, 16);
 }
 
 }  // namespace svodag

@@ -23,6 +23,11 @@ uint64_t readFileInChunks(const std::string& path, const std::function<void(cons
 // XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);
 
+// Hex of a 64-bit value (16 digits, checksums as JSON and ETags show them),
+// and back (throws Error(Format) naming `what`).
+std::string hex64(uint64_t value);
+uint64_t parseHex64(const std::string& text, const std::string& what);
+
 // pread / pwrite of exactly `bytes` at `offset`, or Error(Io) naming `path`
 // and the byte (a read past the end is an error too).
 void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset);

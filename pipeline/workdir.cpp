@@ -64,18 +64,6 @@ void WorkDir::clearLevels() const {
   if (error) throw Error(ErrorKind::Io, root_ + "/levels: cannot create: " + error.message());
 }
 
-std::string hex64(uint64_t value) {
-  char text[17];
-  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(value));
-  return text;
-}
-
-uint64_t parseHex64(const std::string& text, const std::string& what) {
-  if (text.empty() || text.size() > 16 || text.find_first_not_of("0123456789abcdef") != std::string::npos)
-    throw Error(ErrorKind::Format, what + ": expected 16 hex digits, found '" + text + "'");
-  return std::stoull(text, nullptr, 16);
-}
-
 std::string exactDouble(double value) {
   char text[40];
   std::snprintf(text, sizeof text, "%a", value);

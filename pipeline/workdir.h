@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "formats/file_io.h"  // hex64, parseHex64
+
 namespace svodag {
 
 class WorkDir {
@@ -55,9 +57,6 @@ class Journal {
   std::mutex lock_;
 };
 
-// Hex of a 64-bit value, and back (throws Error(Format) naming `what`).
-std::string hex64(uint64_t value);
-uint64_t parseHex64(const std::string& text, const std::string& what);
 // Doubles that survive the round trip exactly (hexadecimal floating point).
 std::string exactDouble(double value);
 double parseExactDouble(const std::string& text, const std::string& what);

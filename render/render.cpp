@@ -86,13 +86,14 @@ Scene parseScene(const std::string& text, const std::string& name, const std::st
   } catch (const Json::parse_error& e) {
     throw Error(ErrorKind::Usage, name + ": not JSON: byte " + std::to_string(e.byte) + ": " + e.what());
   }
-  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "threads"});
+  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "threads"});
   Scene scene;
   if (!j.contains("dag") || !j["dag"].is_string() || j["dag"].get<std::string>().empty()) r.fail("dag", "expected the path of a .svdag file");
   const std::filesystem::path dag = j["dag"].get<std::string>();
   scene.dag = (dag.is_absolute() || baseDirectory.empty() ? dag : std::filesystem::path(baseDirectory) / dag).string();
   if (j.contains("width")) scene.width = r.integer(j["width"], "width", 1, 16384);
   if (j.contains("height")) scene.height = r.integer(j["height"], "height", 1, 16384);
+  if (j.contains("lod")) scene.lodPixels = r.number(j["lod"], "lod", 0, 64);
   if (j.contains("threads")) scene.threads = r.integer(j["threads"], "threads", 0, 1024);
   if (j.contains("camera")) {
     const Json& c = j["camera"];
@@ -164,33 +165,10 @@ Scene readScene(const std::string& path) {
 
 // --- framing -----------------------------------------------------------------
 
-namespace {
-
-void occupied(const DagView& dag, int level, uint32_t ref, const std::array<int64_t, 3>& corner, int64_t size, int stopLevel,
-              Box& box) {
-  if (level == stopLevel || level == dag.depth - 2) {
-    for (size_t a = 0; a < 3; ++a)
-      box.lo[a] = std::min(box.lo[a], double(corner[a])), box.hi[a] = std::max(box.hi[a], double(corner[a] + size));
-    return;
-  }
-  const auto words = dag.interior[size_t(level)];
-  const uint32_t mask = childMaskOf(words[ref]);
-  int k = 0;
-  for (int octant = 0; octant < 8; ++octant) {
-    if (!(mask >> octant & 1)) continue;
-    const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2, corner[1] + (octant >> 1 & 1) * size / 2,
-                                      corner[2] + (octant >> 2 & 1) * size / 2};
-    occupied(dag, level + 1, words[ref + 1 + uint32_t(k++)], c, size / 2, stopLevel, box);
-  }
-}
-
-}  // namespace
-
-Box occupiedBox(const DagView& dag) {
-  if (dag.interior.empty() || dag.interior[0].empty()) return {};
-  Box box{{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
-  occupied(dag, 0, 0, {0, 0, 0}, int64_t{1} << dag.depth, std::min(dag.depth - 2, 6), box);
-  return box;
+Box framingBox(const Tracer& tracer) {
+  const VoxelBox& b = tracer.bounds();
+  if (b.empty()) return {};
+  return {{double(b.lo[0]), double(b.lo[1]), double(b.lo[2])}, {double(b.hi[0]), double(b.hi[1]), double(b.hi[2])}};
 }
 
 Vec3 CameraRays::direction(int x, int y) const {
@@ -247,7 +225,7 @@ constexpr double kFaceOffset = 1e-4;
 
 }  // namespace
 
-Image render(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Scene& scene, RenderStats* stats) {
+Image render(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, RenderStats* stats) {
   if (scene.width < 1 || scene.height < 1 || scene.width > 16384 || scene.height > 16384)
     throw Error(ErrorKind::Usage, "render: image size " + std::to_string(scene.width) + "x" + std::to_string(scene.height) +
                                       " outside 1..16384");
@@ -255,23 +233,33 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Box& b
   const size_t pixels = size_t(scene.width) * size_t(scene.height);
   Image image{scene.width, scene.height, std::vector<float>(pixels * 3), std::vector<float>(pixels, INFINITY),
               std::vector<float>(pixels * 3, 0.0f), std::vector<float>(pixels, 0.0f)};
+  const Box box = framingBox(tracer);
   const CameraRays camera = cameraRays(scene, transform, box);
   const Effects& fx = scene.effects;
+  // A pixel's width per unit of distance, in voxels (directions are unit).
+  const double coneSlope = scene.lodPixels * 2 * camera.tanHalfFov / scene.height;
   const Vec3 light = normalize(fx.light);
   // Depth shading spans the occupied box as seen from the eye.
   const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
   const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
   const double nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
 
-  std::atomic<int> nextRow{0};
+  // Pixels go out in square tiles: neighbouring rays visit the same nodes,
+  // which then stay in cache.
+  constexpr int kTile = 16;
+  const int tilesAcross = (scene.width + kTile - 1) / kTile;
+  const int tiles = tilesAcross * ((scene.height + kTile - 1) / kTile);
+  std::atomic<int> nextTile{0};
   std::atomic<uint64_t> hits{0}, steps{0}, shadowRays{0}, aoRays{0};
   auto work = [&] {
     uint64_t myHits = 0, mySteps = 0, myShadow = 0, myAo = 0;
-    for (int y; (y = nextRow.fetch_add(1)) < scene.height;) {
-      for (int x = 0; x < scene.width; ++x) {
+    for (int tile; (tile = nextTile.fetch_add(1)) < tiles;) {
+      const int x0 = tile % tilesAcross * kTile, y0 = tile / tilesAcross * kTile;
+      for (int y = y0; y < std::min(y0 + kTile, scene.height); ++y)
+      for (int x = x0; x < std::min(x0 + kTile, scene.width); ++x) {
         const size_t p = size_t(y) * size_t(scene.width) + size_t(x);
         const Vec3 dir = camera.direction(x, y);
-        const RayHit h = tracer.trace(camera.eye, dir);
+        const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope);
         mySteps += h.steps;
         float* rgb = &image.rgb[p * 3];
         if (!h.hit) {
@@ -284,7 +272,7 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Box& b
         n[a] = h.normalSign != 0 ? double(h.normalSign) : (dir[a] > 0 ? -1.0 : 1.0);
         // The hit point, exactly on the face it entered.
         Vec3 at = add(camera.eye, scale(dir, h.t));
-        if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? 1 : 0));
+        if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
         const Vec3 from = add(at, scale(n, kFaceOffset));
         double sunVisible = 1, skyVisible = 1;
         if (fx.shadowSun && dot(n, light) > 0) {

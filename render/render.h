@@ -46,6 +46,11 @@ struct Scene {
   Camera camera;
   int width = 1024, height = 1024;
   Effects effects;
+  // Level of detail for primary rays: 0 traces every ray down to its voxel;
+  // k > 0 stops at the first non-empty cube no wider than k pixels where
+  // the ray meets it (a DAG deeper than the picture needs is then traced
+  // only as deep as it shows). Shadow and AO rays are always exact.
+  double lodPixels = 0;
   int threads = 0;  // 0: one per core
 };
 
@@ -53,6 +58,7 @@ struct Scene {
 //   {"dag": "bunny.svdag", "camera": "fit", "width": 1024, "height": 1024,
 //    "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]},
 //                "ao": {"samples": 16, "radius": 8}}}
+// "lod": pixels (Scene::lodPixels) is optional.
 // `camera` is "fit", {"fit": true, "azimuth": .., "elevation": .., "fov": ..}
 // or {"position": [..], "target": [..], "up": [..], "fov": ..} in world units.
 // Unknown keys and values out of range are errors that name the file and
@@ -76,12 +82,11 @@ struct Image {
   std::vector<float> alpha;   // 1 where a voxel was hit, else 0
 };
 
-// The box of the occupied cubes a few levels down, in voxels (coarse, never
-// too small): what "fit" frames.
+// What "fit" frames, in voxels: the tracer's bounds (coarse, never too small).
 struct Box {
   Vec3 lo{0, 0, 0}, hi{0, 0, 0};
 };
-Box occupiedBox(const DagView& dag);
+Box framingBox(const Tracer& tracer);
 
 // The camera in voxel space: the ray through pixel (x, y) is eye +
 // t * direction(x, y), with unit direction.
@@ -93,8 +98,7 @@ struct CameraRays {
 };
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& occupied);
 
-Image render(const Tracer& tracer, const WorldTransform& transform, const Box& occupied, const Scene& scene,
-             RenderStats* stats = nullptr);
+Image render(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, RenderStats* stats = nullptr);
 
 // By the extension, through OpenImageIO: .exr gets float R, G, B, A, Z and
 // N.x, N.y, N.z; other formats 8-bit RGB. Written to a temporary name and

@@ -72,7 +72,7 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
   const Dag dag = dagOf(6, {cube});
   const auto tracer = makeDagTracer(dag.view());
   const WorldTransform identity;
-  const Box box = occupiedBox(dag.view());
+  const Box box = framingBox(*tracer);
   // Odd image sizes: the middle row and column are rays with exactly zero
   // components, parallel to the cube's faces.
   const std::vector<Scene> views = {
@@ -85,7 +85,7 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
   for (size_t v = 0; v < views.size(); ++v) {
     const Scene& scene = views[v];
     RenderStats stats;
-    const Image image = render(*tracer, identity, box, scene, &stats);
+    const Image image = render(*tracer, identity, scene, &stats);
     const CameraRays camera = cameraRays(scene, identity, box);
     uint64_t mustHit = 0, mustMiss = 0;
     for (int y = 0; y < scene.height; ++y)
@@ -119,13 +119,13 @@ TEST(Render, ShadowsFallWhereTheSunIsBlockedAndOnlyWhenAskedFor) {
   const Dag dag = dagOf(6, {floor, tower});
   const auto tracer = makeDagTracer(dag.view());
   const WorldTransform identity;
-  const Box box = occupiedBox(dag.view());
+  const Box box = framingBox(*tracer);
   Scene scene = lookAt({32.3, 150, 32.7}, {32.3, 0, 32.7}, {0, 0, -1}, 97);
   const Vec3 sun{1, 1, 0};
   scene.effects.shadowSun = sun;
   scene.effects.light = sun;
   RenderStats stats;
-  const Image image = render(*tracer, identity, box, scene, &stats);
+  const Image image = render(*tracer, identity, scene, &stats);
   const CameraRays camera = cameraRays(scene, identity, box);
   const double s = 1 / std::sqrt(2.0);
   const Vec3 toSun{s, s, 0};
@@ -165,13 +165,13 @@ TEST(Render, AmbientOcclusionDarkensCornersOnlyAndIsTheSameOnAnyThreadCount) {
   const Dag dag = dagOf(6, {floor, tower});
   const auto tracer = makeDagTracer(dag.view());
   const WorldTransform identity;
-  const Box box = occupiedBox(dag.view());
+  const Box box = framingBox(*tracer);
   Scene scene = lookAt({32.3, 150, 32.7}, {32.3, 0, 32.7}, {0, 0, -1}, 161);
   scene.effects.shading = Shading::Normal;  // green = the sky seen by a floor pixel
   scene.effects.ao = AmbientOcclusion{16, 4};
   scene.threads = 1;
   RenderStats stats;
-  const Image image = render(*tracer, identity, box, scene, &stats);
+  const Image image = render(*tracer, identity, scene, &stats);
   const CameraRays camera = cameraRays(scene, identity, box);
   uint64_t open = 0, corner = 0;
   double nearSky = 0;
@@ -203,7 +203,7 @@ TEST(Render, AmbientOcclusionDarkensCornersOnlyAndIsTheSameOnAnyThreadCount) {
   EXPECT_EQ(stats.aoRays, 16 * stats.hits);
   EXPECT_EQ(stats.shadowRays, 0u);
   scene.threads = 2;
-  const Image again = render(*tracer, identity, box, scene);
+  const Image again = render(*tracer, identity, scene);
   EXPECT_EQ(again.rgb, image.rgb);
 }
 
@@ -255,7 +255,7 @@ TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
   const auto tracer = makeDagTracer(dag.view());
   Scene scene;
   scene.width = scene.height = 32;
-  const Image image = render(*tracer, WorldTransform{}, occupiedBox(dag.view()), scene);
+  const Image image = render(*tracer, WorldTransform{}, scene);
   const auto dir = std::filesystem::temp_directory_path() / ("svodag-render-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   for (const char* name : {"a.png", "a.exr"}) {

@@ -1,5 +1,6 @@
 #include "render/trace.h"
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <vector>
@@ -20,7 +21,14 @@ T load(const uint8_t* at) {
   return value;
 }
 
-uint32_t below(uint32_t mask, int octant) { return uint32_t(std::popcount(mask & ((1u << octant) - 1))); }
+// Set bits of an 8-bit mask below `octant`, by table: the portable build
+// has no POPCNT instruction, and a library call per child costs more.
+constexpr std::array<uint8_t, 256> kBitCount = [] {
+  std::array<uint8_t, 256> table{};
+  for (int i = 0; i < 256; ++i) table[size_t(i)] = uint8_t(std::popcount(unsigned(i)));
+  return table;
+}();
+uint32_t below(uint32_t mask, int octant) { return kBitCount[mask & ((1u << octant) - 1)]; }
 
 // The two levels under every encoding's interior: a brick's 2x2x2 groups
 // (the node is the 64-bit mask itself) and a group's voxels (the byte).
@@ -191,18 +199,55 @@ DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth, std::vecto
   return view;
 }
 
+// The cubes of level `stop` that hold voxels, merged into one box.
+template <class Tree>
+void growBounds(const Tree& tree, int level, typename Tree::Ref node, const std::array<int64_t, 3>& corner, int stop,
+                VoxelBox& box) {
+  const int64_t size = int64_t{1} << (tree.depth() - level);
+  if (level == stop) {
+    for (size_t a = 0; a < 3; ++a) box.lo[a] = std::min(box.lo[a], corner[a]), box.hi[a] = std::max(box.hi[a], corner[a] + size);
+    return;
+  }
+  const uint32_t mask = tree.mask(level, node);
+  for (int octant = 0; octant < 8; ++octant) {
+    if (!(mask >> octant & 1)) continue;
+    const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2, corner[1] + (octant >> 1 & 1) * size / 2,
+                                      corner[2] + (octant >> 2 & 1) * size / 2};
+    growBounds(tree, level + 1, tree.child(level, node, mask, octant), c, stop, box);
+  }
+}
+
+// Seven levels down: cubes of 1/128 of the grid's edge, found by visiting
+// at most 8^7 nodes (a surface visits far fewer).
+template <class Tree>
+VoxelBox boundsOf(const Tree& tree) {
+  if (tree.empty()) return {};
+  const int64_t big = int64_t{1} << 40;
+  VoxelBox box{{big, big, big}, {-big, -big, -big}};
+  growBounds(tree, 0, tree.root(), {0, 0, 0}, std::min(tree.depth(), 7), box);
+  return box;
+}
+
+VoxelBox wholeGrid(int depth) {
+  const int64_t size = int64_t{1} << depth;
+  return {{0, 0, 0}, {size, size, size}};
+}
+
 template <class Tree>
 class TreeTracer final : public Tracer {
  public:
-  TreeTracer(Tree tree, uint64_t bytes) : tree_(std::move(tree)), bytes_(bytes) {}
+  TreeTracer(Tree tree, uint64_t bytes) : tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes) {}
   int depth() const override { return tree_.depth(); }
-  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) const override {
-    return detail::traverse(tree_, origin, direction, tMax);
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax,
+               double coneSlope) const override {
+    return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope);
   }
   uint64_t bytes() const override { return bytes_; }
+  const VoxelBox& bounds() const override { return bounds_; }
 
  private:
   Tree tree_;
+  VoxelBox bounds_;
   uint64_t bytes_;
 };
 
@@ -210,17 +255,20 @@ class TreeTracer final : public Tracer {
 class EncodedDagTracer final : public Tracer {
  public:
   EncodedDagTracer(std::span<const uint8_t> bytes, int depth)
-      : view_(maskPointerDagView(bytes, depth, alignedLeaves_)), tree_(view_), bytes_(bytes.size()) {}
+      : view_(maskPointerDagView(bytes, depth, alignedLeaves_)), tree_(view_), bounds_(boundsOf(tree_)), bytes_(bytes.size()) {}
   int depth() const override { return tree_.depth(); }
-  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) const override {
-    return detail::traverse(tree_, origin, direction, tMax);
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax,
+               double coneSlope) const override {
+    return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope);
   }
   uint64_t bytes() const override { return bytes_; }
+  const VoxelBox& bounds() const override { return bounds_; }
 
  private:
   std::vector<uint64_t> alignedLeaves_;
   DagView view_;
   DagTree tree_;
+  VoxelBox bounds_;
   uint64_t bytes_;
 };
 
@@ -233,7 +281,7 @@ uint64_t dagBytes(const DagView& dag) {
 }  // namespace
 
 RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) {
-  return detail::traverse(DagTree(dag), origin, direction, tMax);
+  return detail::traverse(DagTree(dag), wholeGrid(dag.depth), origin, direction, tMax, 0);
 }
 
 std::unique_ptr<Tracer> makeDagTracer(const DagView& dag) {

@@ -25,13 +25,22 @@ namespace svodag {
 struct RayHit {
   bool hit = false;
   double t = 0;                          // distance along the (unnormalized) direction
-  std::array<int64_t, 3> voxel{};        // the voxel hit
+  std::array<int64_t, 3> voxel{};        // the voxel hit (the lowest corner of the cube, with a cone)
+  int64_t cubeSize = 1;                  // 1, or the edge of the cube a cone stopped at
   int axis = 0;                          // the face it was entered through: normal = -sign(dir[axis]) e_axis
   int normalSign = 0;                    // +1 or -1; 0 when the ray starts inside the voxel
   uint64_t steps = 0;                    // traversal steps (children entered or crossed)
 };
 
 constexpr double kNoLimit = std::numeric_limits<double>::infinity();
+
+// A box of voxels [lo, hi) that holds every set voxel (a few levels' cubes
+// coarse): rays are clipped to it before the traversal starts, so a ray
+// that misses the model takes no step.
+struct VoxelBox {
+  std::array<int64_t, 3> lo{}, hi{};
+  bool empty() const { return !(lo[0] < hi[0] && lo[1] < hi[1] && lo[2] < hi[2]); }
+};
 
 // Origin and direction in voxel units of the grid (world -> voxel is the
 // file's transform). A direction may have zero components; not all three.
@@ -44,10 +53,14 @@ class Tracer {
  public:
   virtual ~Tracer() = default;
   virtual int depth() const = 0;
+  // With coneSlope > 0 the ray is a cone of that width per unit of t (a
+  // pixel's footprint): it stops at the first non-empty cube no wider than
+  // the cone there, instead of going down to the voxel. 0: exact voxels.
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
-                       double tMax = kNoLimit) const = 0;
+                       double tMax = kNoLimit, double coneSlope = 0) const = 0;
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
+  virtual const VoxelBox& bounds() const = 0;
 };
 
 std::unique_ptr<Tracer> makeDagTracer(const DagView& dag);

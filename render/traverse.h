@@ -58,54 +58,83 @@ inline uint32_t nonZeroBytes(uint64_t brick) {
 }
 
 template <class Tree>
-RayHit traverse(const Tree& tree, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax) {
+RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
+              double coneSlope) {
   using Ref = typename Tree::Ref;
   RayHit out;
-  if (tree.empty()) return out;
+  if (tree.empty() || bounds.empty()) return out;
   const int depth = tree.depth();
   const int64_t gridSize = int64_t{1} << depth;
-  std::array<double, 3> inv{};
-  for (int a = 0; a < 3; ++a) inv[a] = d[a] != 0 ? 1.0 / d[a] : 0.0;
-  auto planeTime = [&](int a, int64_t k) { return (double(k) - o[a]) * inv[a]; };
+  // The walk runs in a mirrored grid where no direction is negative: x ->
+  // 2^depth - x on each axis the ray runs backwards along. A cube stays a
+  // cube of the same grid, its octant bit on that axis flips, and the tie
+  // rules below map onto the real ones exactly (the near side stays the
+  // near side), so no step tests the direction's sign.
+  int flip = 0;  // axes mirrored, as an octant mask
+  std::array<double, 3> mo, inv{};
+  std::array<bool, 3> moving;
+  std::array<int64_t, 3> lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    moving[a] = d[a] != 0;
+    if (d[a] < 0) {
+      flip |= 1 << a;
+      mo[a] = double(gridSize) - o[a];
+      lo[a] = gridSize - bounds.hi[a], hi[a] = gridSize - bounds.lo[a];
+    } else {
+      mo[a] = o[a];
+      lo[a] = bounds.lo[a], hi[a] = bounds.hi[a];
+    }
+    if (moving[a]) inv[a] = 1.0 / std::abs(d[a]);
+  }
+  auto planeTime = [&](int a, int64_t k) { return (double(k) - mo[a]) * inv[a]; };
 
-  // Enter the grid's box [0, 2^depth]^3 (slabs; a zero component keeps the
-  // ray inside or outside its slab for good).
+  // Enter the box of the set voxels (slabs; a zero component keeps the ray
+  // inside or outside its slab for good, and in the plane x = hi it belongs
+  // to the cells beyond the box). Nothing outside the box is set, so the
+  // walk may start where the ray enters it.
   double t = 0, tExit = std::numeric_limits<double>::infinity();
   int axis = -1;  // the axis of the last plane crossed; -1: none yet
   for (int a = 0; a < 3; ++a) {
-    if (d[a] == 0) {
-      if (!(o[a] >= 0 && o[a] <= double(gridSize))) return out;
+    if (!moving[a]) {
+      if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return out;
       continue;
     }
-    double t0 = planeTime(a, 0), t1 = planeTime(a, gridSize);
-    if (t0 > t1) std::swap(t0, t1);
+    const double t0 = planeTime(a, lo[a]), t1 = planeTime(a, hi[a]);
     if (t0 > t) t = t0, axis = a;
     tExit = std::min(tExit, t1);
   }
   if (!(t <= tExit) || t > tMax) return out;
-  // A ray in the plane x = 2^depth belongs to the cell beyond the grid.
-  for (int a = 0; a < 3; ++a)
-    if (d[a] == 0 && o[a] == double(gridSize)) return out;
 
+  // A node on the path: its mask, the octant being visited, its corner, and
+  // the times the ray meets its mid-planes and its far faces (infinite on
+  // axes the ray does not move along). A child's exit plane on each axis is
+  // one of those two, so moving on costs no arithmetic, and each plane's
+  // time is computed once, where the node is entered.
   struct Frame {
     Ref node;
     uint32_t mask;
-    int octant;
-    std::array<int64_t, 3> corner;
+    int octant;                     // mirrored
+    std::array<int64_t, 3> corner;  // mirrored
+    std::array<double, 3> tMid, tEnd;
   };
   std::array<Frame, kMaxDepth> stack;
   bool starting = true;  // no plane crossed yet: ties go to the cell the ray goes into
+  constexpr double kNever = std::numeric_limits<double>::infinity();
 
-  // The octant of a node (corner c, half size h) that the ray is in at time t.
-  auto octantAt = [&](const std::array<int64_t, 3>& c, int64_t h) {
+  // Fills in the mid-plane times of a node of half size h and returns the
+  // (mirrored) octant the ray is in at time t. On the mid-plane at the
+  // start: the upper half, where the ray goes; later: the lower half, where
+  // it comes from.
+  auto enter = [&](Frame& f, int64_t h) {
     int octant = 0;
     for (int a = 0; a < 3; ++a) {
       bool upper;
-      if (d[a] == 0) {
-        upper = o[a] >= double(c[a] + h);
+      if (!moving[a]) {
+        f.tMid[a] = kNever;
+        upper = mo[a] >= double(f.corner[a] + h);
       } else {
-        const double tm = planeTime(a, c[a] + h);
-        upper = d[a] > 0 ? (starting ? tm <= t : tm < t) : (starting ? tm > t : tm >= t);
+        f.tMid[a] = planeTime(a, f.corner[a] + h);
+        upper = starting ? f.tMid[a] <= t : f.tMid[a] < t;
       }
       octant |= int(upper) << a;
     }
@@ -113,8 +142,11 @@ RayHit traverse(const Tree& tree, const std::array<double, 3>& o, const std::arr
   };
 
   int level = 0;
-  stack[0] = {tree.root(), tree.mask(0, tree.root()), 0, {0, 0, 0}};
-  int octant = octantAt(stack[0].corner, gridSize >> 1);
+  stack[0].node = tree.root();
+  stack[0].mask = tree.mask(0, stack[0].node);
+  stack[0].corner = {0, 0, 0};
+  for (int a = 0; a < 3; ++a) stack[0].tEnd[a] = moving[a] ? planeTime(a, gridSize) : kNever;
+  int octant = enter(stack[0], gridSize >> 1);
   // Each iteration enters a child or moves past one; the bound only guards
   // against a rounding loop (a ray crosses at most 3 * 2^depth voxels, and
   // each is reached through at most `depth` levels).
@@ -123,40 +155,46 @@ RayHit traverse(const Tree& tree, const std::array<double, 3>& o, const std::arr
     ++out.steps;
     Frame& f = stack[size_t(level)];
     const int64_t half = gridSize >> (level + 1);
-    std::array<int64_t, 3> childCorner;
-    for (int a = 0; a < 3; ++a) childCorner[a] = f.corner[a] + (octant >> a & 1) * half;
-    if (f.mask >> octant & 1) {
-      if (level == depth - 1) {  // a voxel
+    // The child's exit times: its far faces are the node's mid-planes in
+    // its lower halves and the node's far faces in its upper ones.
+    std::array<double, 3> exit;
+    for (int a = 0; a < 3; ++a) exit[a] = octant >> a & 1 ? f.tEnd[a] : f.tMid[a];
+    const int realOctant = octant ^ flip;
+    if (f.mask >> realOctant & 1) {
+      std::array<int64_t, 3> childCorner;
+      for (int a = 0; a < 3; ++a) childCorner[a] = f.corner[a] + (octant >> a & 1) * half;
+      // A voxel, or (with a cone) a non-empty cube no wider than the cone.
+      if (level == depth - 1 || double(half) <= coneSlope * t) {
         out.hit = true;
         out.t = t;
-        out.voxel = childCorner;
+        out.cubeSize = half;
+        for (int a = 0; a < 3; ++a) out.voxel[a] = flip >> a & 1 ? gridSize - half - childCorner[a] : childCorner[a];
         out.axis = axis < 0 ? 0 : axis;
-        out.normalSign = axis < 0 ? 0 : (d[size_t(axis)] > 0 ? -1 : 1);
+        out.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
         return out;
       }
       f.octant = octant;
-      const Ref child = tree.child(level, f.node, f.mask, octant);
+      const Ref child = tree.child(level, f.node, f.mask, realOctant);
       ++level;
-      stack[size_t(level)] = {child, tree.mask(level, child), 0, childCorner};
-      octant = octantAt(childCorner, half >> 1);
+      Frame& c = stack[size_t(level)];
+      c.node = child;
+      c.mask = tree.mask(level, child);
+      c.corner = childCorner;
+      c.tEnd = exit;
+      octant = enter(c, half >> 1);
       continue;
     }
-    // Past the empty child: through the exit plane met first.
-    double tNext = std::numeric_limits<double>::infinity();
-    int exitAxis = -1;
-    for (int a = 0; a < 3; ++a) {
-      if (d[a] == 0) continue;
-      const double ta = planeTime(a, d[a] > 0 ? childCorner[a] + half : childCorner[a]);
-      if (ta < tNext) tNext = ta, exitAxis = a;
-    }
-    if (exitAxis < 0 || tNext > tMax) return out;
+    // Past the empty child: through the exit plane met first (ties: the
+    // lowest axis first, so every step is to a face neighbour).
+    const int exitAxis = exit[0] <= exit[1] && exit[0] <= exit[2] ? 0 : exit[1] <= exit[2] ? 1 : 2;
+    const double tNext = exit[size_t(exitAxis)];
+    if (!(tNext <= tMax)) return out;  // beyond the limit (or nowhere: no axis moves)
     t = std::max(t, tNext);
     axis = exitAxis;
     starting = false;
     // Up while the plane is also the face of the node: the same plane is
     // the node's nearest exit too (its other exits are no nearer).
-    const int forward = d[size_t(exitAxis)] > 0 ? 1 : 0;  // the bit the octant moves to
-    while ((octant >> exitAxis & 1) == forward) {
+    while (octant >> exitAxis & 1) {
       if (level == 0) return out;  // out of the grid
       --level;
       octant = stack[size_t(level)].octant;

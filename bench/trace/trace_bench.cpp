@@ -41,13 +41,13 @@ struct Frame {
   RenderStats stats;
 };
 
-Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Scene& scene, int repeat,
+Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, int repeat,
                   Image* keep = nullptr) {
   Frame best;
   best.seconds = INFINITY;
   for (int i = 0; i < repeat; ++i) {
     RenderStats stats;
-    Image image = render(tracer, transform, box, scene, &stats);
+    Image image = render(tracer, transform, scene, &stats);
     if (stats.seconds < best.seconds) best = {stats.seconds, stats};
     if (keep && i == 0) *keep = std::move(image);
   }
@@ -70,10 +70,10 @@ struct RayRates {
   uint64_t hits = 0;
 };
 
-RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Box& box, const Options& o) {
-  const Frame shading = renderFrame(tracer, transform, box, sceneWith(o, false, 0), 3);
-  const Frame shadows = renderFrame(tracer, transform, box, sceneWith(o, true, 0), 3);
-  const Frame ao = renderFrame(tracer, transform, box, sceneWith(o, true, 16), 1);
+RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Options& o) {
+  const Frame shading = renderFrame(tracer, transform, sceneWith(o, false, 0), 3);
+  const Frame shadows = renderFrame(tracer, transform, sceneWith(o, true, 0), 3);
+  const Frame ao = renderFrame(tracer, transform, sceneWith(o, true, 16), 1);
   RayRates r;
   r.primary = double(shading.stats.primaryRays) / shading.seconds / 1e6;
   r.shadow = double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
@@ -108,13 +108,12 @@ int run(const Options& o) {
       const SvdagFile file = SvdagFile::open(dagPath);
       const DagView& dag = file.contents().dag;
       const WorldTransform& transform = file.contents().transform;
-      const Box box = occupiedBox(dag);
       const std::string grid = name + " | " + std::to_string(1 << depth) + "³";
       std::fprintf(stderr, "trace_bench: %s depth %d\n", name.c_str(), depth);
 
       // The DAG, and what each effect costs on it.
       const auto dagTracer = makeDagTracer(dag);
-      const RayRates dagRates = measure(*dagTracer, transform, box, o);
+      const RayRates dagRates = measure(*dagTracer, transform, o);
       auto row = [&](const std::string& structure, uint64_t bytes, const RayRates& r) {
         char text[256];
         std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | %.1f | %.1f |\n", grid.c_str(), structure.c_str(),
@@ -123,12 +122,24 @@ int run(const Options& o) {
       };
       row("DAG (.svdag)", dagTracer->bytes(), dagRates);
       {
+        // Primary rays that stop at cubes one pixel wide (Scene::lodPixels).
+        Scene lod = sceneWith(o, false, 0);
+        lod.lodPixels = 1;
+        const Frame f = renderFrame(*dagTracer, transform, lod, 3);
+        RayRates r;
+        r.primary = double(f.stats.primaryRays) / f.seconds / 1e6;
+        char text[256];
+        std::snprintf(text, sizeof text, "| %s | DAG, LOD 1 pixel | %s | %.1f | - | - |\n", grid.c_str(),
+                      mega(double(dagTracer->bytes())).c_str(), r.primary);
+        speedRows += text;
+      }
+      {
         std::string cells;
         const int aoSamples[] = {0, 0, 4, 16, 64};
         for (int i = 0; i < 5; ++i) {
           Image picture;
           const bool keep = !o.pictures.empty() && i == 3;
-          const Frame f = renderFrame(*dagTracer, transform, box, sceneWith(o, i > 0, aoSamples[i]), i < 2 ? 3 : 1, keep ? &picture : nullptr);
+          const Frame f = renderFrame(*dagTracer, transform, sceneWith(o, i > 0, aoSamples[i]), i < 2 ? 3 : 1, keep ? &picture : nullptr);
           char text[64];
           std::snprintf(text, sizeof text, " %.0f ms |", f.seconds * 1e3);
           cells += text;
@@ -147,11 +158,11 @@ int run(const Options& o) {
                                        : e == Encoding::MaskPointerSvo ? encodeMaskPointerSvo(svo)
                                                                        : encodeBreadthFirstSvo(svo);
           const auto tracer = makeEncodedTracer(e, bytes, depth);
-          row(encodingName(e), tracer->bytes(), measure(*tracer, transform, box, o));
+          row(encodingName(e), tracer->bytes(), measure(*tracer, transform, o));
         }
       }
       // The peers, primary rays from the same camera.
-      const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, box);
+      const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
       const VdbPeer vdb(decodeDag(dag));
       PeerResult vdbPrimary = vdb.tracePrimary(camera, o.threads);
       PeerResult embreePrimary = embree.tracePrimary(camera, transform, o.threads);

@@ -1,0 +1,115 @@
+// svodag-serve --root DIR [--inputs DIR] [--port P] [--token-file F] ...
+// Serves the DAGs under --root and builds new ones (docs/serving.md,
+// docs/openapi.yaml). Prints "svodag-serve: listening on http://HOST:PORT"
+// on stdout once it accepts connections; stops on SIGINT or SIGTERM (builds
+// running then resume when it starts again).
+#include <signal.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <climits>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "core/error.h"
+#include "service/catalog.h"
+#include "service/jobs.h"
+#include "service/server.h"
+
+namespace {
+
+std::string readToken(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw svodag::Error(svodag::ErrorKind::Io, path + ": cannot read the token file");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string token = text.str();
+  token.erase(token.find_last_not_of(" \t\r\n") + 1);
+  token.erase(0, token.find_first_not_of(" \t\r\n"));
+  if (token.empty()) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token file is empty");
+  if (token.find_first_of(" \t\r\n") != std::string::npos) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token has white space in it");
+  return token;
+}
+
+// The `svodag` beside this executable (both are built and installed together).
+std::string siblingSvodag() {
+  char self[PATH_MAX];
+  const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
+  if (n <= 0) return "svodag";
+  self[n] = 0;
+  return (std::filesystem::path(self).parent_path() / "svodag").string();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"svodag-serve: serves .svdag files over HTTP and builds new ones"};
+  svodag::service::ServerConfig server;
+  svodag::service::RunnerConfig runner;
+  std::string tokenFile, maxUpload = "1G";
+  app.add_option("--root", server.root, "the DAGs (ROOT/ID.svdag); jobs, uploads and work directories live in it too")->required();
+  app.add_option("--inputs", server.inputs, "meshes that POST /v1/builds may name (paths relative to this folder)");
+  app.add_option("--host", server.host, "IPv4 address to listen on (default 127.0.0.1)");
+  app.add_option("--port", server.port, "port (default 8080; 0: any free port)");
+  app.add_option("--token-file", tokenFile, "a file holding the bearer token that POST and DELETE need");
+  app.add_option("--max-builds", runner.maxRunning, "builds at once, the rest queue (default 1)");
+  app.add_option("--build-threads", runner.threadsPerBuild, "--threads of each build (default: one per core)");
+  app.add_option("--build-memory", runner.memoryPerBuild, "--memory of each build (default: the build's own)");
+  app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
+  app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
+  app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
+  app.add_option("--threads", server.threads, "HTTP threads (default 2)");
+  app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    std::error_code error;
+    server.root = std::filesystem::canonical(server.root, error).string();
+    if (error || !std::filesystem::is_directory(server.root)) throw svodag::Error(svodag::ErrorKind::Usage, "--root: not a directory");
+    if (!server.inputs.empty()) {
+      server.inputs = std::filesystem::canonical(server.inputs, error).string();
+      if (error || !std::filesystem::is_directory(server.inputs)) throw svodag::Error(svodag::ErrorKind::Usage, "--inputs: not a directory");
+    }
+    if (!tokenFile.empty()) server.token = readToken(tokenFile);
+    {
+      // The build's own size parser would pull the pipeline in; sizes here are K, M, G.
+      const char unit = maxUpload.empty() ? 0 : maxUpload.back();
+      const uint64_t scale = unit == 'K' ? 1ull << 10 : unit == 'M' ? 1ull << 20 : unit == 'G' ? 1ull << 30 : 1;
+      const std::string digits = scale == 1 ? maxUpload : maxUpload.substr(0, maxUpload.size() - 1);
+      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos)
+        throw svodag::Error(svodag::ErrorKind::Usage, "--max-upload: expected a size like 500M or 2G");
+      server.maxUploadBytes = std::stoull(digits) * scale;
+    }
+    runner.root = server.root;
+    if (runner.svodagBinary.empty()) runner.svodagBinary = siblingSvodag();
+    if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
+      throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
+
+    // Signals are taken by sigwait below, not by a handler.
+    sigset_t stop;
+    sigemptyset(&stop);
+    sigaddset(&stop, SIGINT);
+    sigaddset(&stop, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+    ::signal(SIGPIPE, SIG_IGN);
+
+    svodag::service::Catalog catalog(server.root);
+    svodag::service::JobRunner jobs(runner);
+    svodag::service::Server http(server, catalog, jobs);
+    http.start();
+    jobs.start();
+    std::printf("svodag-serve: listening on http://%s:%d\n", server.host.c_str(), http.port());
+    std::fflush(stdout);
+    int signal = 0;
+    sigwait(&stop, &signal);
+    std::fprintf(stderr, "svodag-serve: stopping (signal %d); running builds resume at the next start\n", signal);
+    return 0;
+  } catch (const svodag::Error& e) {
+    std::fprintf(stderr, "svodag-serve: %s\n", e.what());
+    return static_cast<int>(e.kind());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "svodag-serve: %s\n", e.what());
+    return 70;
+  }
+}

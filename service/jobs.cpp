@@ -1,0 +1,369 @@
+#include "service/jobs.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+
+namespace svodag::service {
+
+namespace {
+
+double now() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
+
+JobState parseState(const std::string& s) {
+  if (s == "queued") return JobState::Queued;
+  if (s == "running") return JobState::Running;
+  if (s == "done") return JobState::Done;
+  if (s == "failed") return JobState::Failed;
+  return JobState::Cancelled;
+}
+
+// A fresh id: 16 hex digits from the kernel's random source.
+std::string newId() {
+  uint64_t bits = 0;
+  const int fd = ::open("/dev/urandom", O_RDONLY | O_CLOEXEC);
+  if (fd < 0 || ::read(fd, &bits, sizeof bits) != ssize_t(sizeof bits)) {
+    if (fd >= 0) ::close(fd);
+    throw Error(ErrorKind::Io, "/dev/urandom: cannot read");
+  }
+  ::close(fd);
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(bits));
+  return text;
+}
+
+class Statement {
+ public:
+  Statement(sqlite3* db, const char* sql) : db_(db) {
+    if (sqlite3_prepare_v2(db, sql, -1, &s_, nullptr) != SQLITE_OK)
+      throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db));
+  }
+  ~Statement() { sqlite3_finalize(s_); }
+  Statement& bind(int i, const std::string& v) { return check(sqlite3_bind_text(s_, i, v.c_str(), int(v.size()), SQLITE_TRANSIENT)); }
+  Statement& bind(int i, double v) { return check(sqlite3_bind_double(s_, i, v)); }
+  bool step() {
+    const int rc = sqlite3_step(s_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    throw Error(ErrorKind::Io, std::string("jobs database: ") + sqlite3_errmsg(db_));
+  }
+  std::string text(int i) {
+    const unsigned char* t = sqlite3_column_text(s_, i);
+    return t ? reinterpret_cast<const char*>(t) : "";
+  }
+  double number(int i) { return sqlite3_column_double(s_, i); }
+
+ private:
+  Statement& check(int rc) {
+    if (rc != SQLITE_OK) throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db_));
+    return *this;
+  }
+  sqlite3* db_;
+  sqlite3_stmt* s_ = nullptr;
+};
+
+void execute(sqlite3* db, const char* sql) {
+  char* message = nullptr;
+  if (sqlite3_exec(db, sql, nullptr, nullptr, &message) != SQLITE_OK) {
+    const std::string why = message ? message : "?";
+    sqlite3_free(message);
+    throw Error(ErrorKind::Io, "jobs database: " + why);
+  }
+}
+
+std::string requestJson(const BuildRequest& r) {
+  return nlohmann::json{{"input_path", r.inputPath}, {"input", r.inputName}, {"uploaded", r.uploaded},
+                        {"depth", r.depth},          {"mode", r.mode},       {"fill", r.fill}}
+      .dump();
+}
+
+BuildRequest parseRequest(const std::string& text) {
+  const auto j = nlohmann::json::parse(text);
+  BuildRequest r;
+  r.inputPath = j.at("input_path");
+  r.inputName = j.at("input");
+  r.uploaded = j.at("uploaded");
+  r.depth = j.at("depth");
+  r.mode = j.at("mode");
+  r.fill = j.at("fill");
+  return r;
+}
+
+}  // namespace
+
+std::string jobStateName(JobState s) {
+  switch (s) {
+    case JobState::Queued: return "queued";
+    case JobState::Running: return "running";
+    case JobState::Done: return "done";
+    case JobState::Failed: return "failed";
+    case JobState::Cancelled: return "cancelled";
+  }
+  return "?";
+}
+
+JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
+  const std::string dir = config_.root + "/.svodag-serve";
+  std::filesystem::create_directories(dir);
+  std::filesystem::create_directories(config_.root + "/.work");
+  std::filesystem::create_directories(config_.root + "/.uploads");
+  const std::string path = dir + "/jobs.db";
+  if (sqlite3_open(path.c_str(), &db_) != SQLITE_OK) throw Error(ErrorKind::Io, path + ": cannot open the jobs database");
+  sqlite3_busy_timeout(db_, 5000);
+  // WAL with full sync: a job the server answered 202 for survives a crash.
+  execute(db_, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;"
+               "CREATE TABLE IF NOT EXISTS jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL,"
+               " state TEXT NOT NULL, request TEXT NOT NULL, error TEXT NOT NULL DEFAULT '',"
+               " created REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0);");
+  // Jobs a previous server left running are first in line: they resume.
+  Statement running(db_, "SELECT id FROM jobs WHERE state = 'running' ORDER BY seq");
+  while (running.step()) queue_.push_back(running.text(0));
+  Statement queued(db_, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
+  while (queued.step()) queue_.push_back(queued.text(0));
+  execute(db_, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  durations_.bounds = {1, 10, 60, 600, 3600, 36000};
+  durations_.counts.assign(durations_.bounds.size() + 1, 0);
+}
+
+JobRunner::~JobRunner() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+    // The builds stop with the server and resume when it starts again.
+    for (auto& [id, live] : live_)
+      if (live.pid > 0) ::kill(live.pid, SIGKILL);
+  }
+  wake_.notify_all();
+  for (auto& t : workers_) t.join();
+  sqlite3_close(db_);
+}
+
+void JobRunner::start() {
+  for (int i = 0; i < std::max(1, config_.maxRunning); ++i) workers_.emplace_back([this] { work(); });
+}
+
+std::string JobRunner::submit(const BuildRequest& request) {
+  std::lock_guard lock(mutex_);
+  const std::string id = newId();
+  Statement insert(db_, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
+  insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();
+  queue_.push_back(id);
+  wake_.notify_one();
+  return id;
+}
+
+std::optional<JobStatus> JobRunner::loadLocked(const std::string& id) {
+  Statement select(db_, "SELECT state, request, error, created, started, finished FROM jobs WHERE id = ?");
+  select.bind(1, id);
+  if (!select.step()) return std::nullopt;
+  JobStatus s;
+  s.id = id;
+  s.state = parseState(select.text(0));
+  s.request = parseRequest(select.text(1));
+  s.error = select.text(2);
+  s.created = select.number(3), s.started = select.number(4), s.finished = select.number(5);
+  if (auto it = live_.find(id); it != live_.end() && s.state == JobState::Running) {
+    s.stage = it->second.stage;
+    s.percent = it->second.percent;
+    s.etaSeconds = it->second.eta;
+  }
+  return s;
+}
+
+std::optional<JobStatus> JobRunner::status(const std::string& id) {
+  std::lock_guard lock(mutex_);
+  return loadLocked(id);
+}
+
+bool JobRunner::cancel(const std::string& id) {
+  std::lock_guard lock(mutex_);
+  const auto job = loadLocked(id);
+  if (!job) return false;
+  if (job->state == JobState::Queued) {
+    std::erase(queue_, id);
+    Statement update(db_, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
+    update.bind(1, now()).bind(2, id).step();
+    if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
+    std::error_code ignored;
+    std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+  } else if (job->state == JobState::Running) {
+    Live& live = live_[id];
+    live.cancelRequested = true;
+    if (live.pid > 0) ::kill(live.pid, SIGTERM);
+  }
+  return true;
+}
+
+void JobRunner::setState(const std::string& id, JobState state, const std::string& error) {
+  std::lock_guard lock(mutex_);
+  if (state == JobState::Running) {
+    Statement update(db_, "UPDATE jobs SET state = 'running', started = ? WHERE id = ?");
+    update.bind(1, now()).bind(2, id).step();
+    return;
+  }
+  Statement update(db_, "UPDATE jobs SET state = ?, error = ?, finished = ? WHERE id = ?");
+  update.bind(1, jobStateName(state)).bind(2, error).bind(3, now()).bind(4, id).step();
+}
+
+void JobRunner::work() {
+  for (;;) {
+    std::string id;
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      id = queue_.front();
+      queue_.erase(queue_.begin());
+      live_[id] = Live{};
+    }
+    try {
+      run(id);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "svodag-serve: job %s: %s\n", id.c_str(), e.what());
+      setState(id, JobState::Failed, e.what());
+    }
+    std::lock_guard lock(mutex_);
+    live_.erase(id);
+  }
+}
+
+void JobRunner::run(const std::string& id) {
+  std::optional<JobStatus> job = status(id);
+  if (!job || job->state != JobState::Queued) return;
+  const std::string output = config_.root + "/" + id + ".svdag";
+  const double started = now();
+  // A build that finished while the previous server died before it could
+  // say so: its output is whole (renamed into place), the job is done.
+  if (!std::filesystem::exists(output)) {
+    setState(id, JobState::Running, "");
+    std::string error;
+    int exitCode = 0;
+    bool cancelled = false;
+    // The work directory is locked by a build of a server that just died
+    // until the kernel has reaped it: try again for a while.
+    for (int attempt = 0;; ++attempt) {
+      exec(id, *job, error, exitCode, cancelled);
+      if (cancelled || exitCode == 0 || attempt >= 20 || error.find("another build is using this work directory") == std::string::npos) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+    {
+      std::lock_guard lock(mutex_);
+      if (stopping_) return;  // killed with the server: it stays "running" and resumes
+    }
+    if (cancelled) {
+      std::error_code ignored;
+      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
+      setState(id, JobState::Cancelled, "");
+      return;
+    }
+    if (exitCode != 0) {
+      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
+      setState(id, JobState::Failed, error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
+      return;
+    }
+  }
+  if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
+  setState(id, JobState::Done, "");
+  std::lock_guard lock(mutex_);
+  const double seconds = now() - started;
+  for (size_t b = 0; b < durations_.bounds.size(); ++b)
+    if (seconds <= durations_.bounds[b]) ++durations_.counts[b];
+  ++durations_.counts.back();
+  durations_.sum += seconds;
+  ++durations_.count;
+}
+
+void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode, bool& cancelled) {
+  const BuildRequest& r = job.request;
+  std::vector<std::string> args = {config_.svodagBinary, "build", r.inputPath, "-o", config_.root + "/" + id + ".svdag",
+                                   "--depth", std::to_string(r.depth), "--mode", r.mode, "--fill", r.fill,
+                                   "--work", config_.root + "/.work/" + id, "--progress", "json", "--strict"};
+  if (config_.threadsPerBuild > 0) args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
+  if (!config_.memoryPerBuild.empty()) args.insert(args.end(), {"--memory", config_.memoryPerBuild});
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  int pipeFds[2];
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throw Error(ErrorKind::Io, "cannot make a pipe for the build");
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid < 0) throw Error(ErrorKind::Io, "cannot start the build process");
+  if (pid == 0) {
+    // The child dies with the server, so a restarted server can take its
+    // work directory over.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);
+    ::dup2(pipeFds[1], 2);
+    const int devNull = ::open("/dev/null", O_RDWR);
+    ::dup2(devNull, 0);
+    ::dup2(devNull, 1);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  ::close(pipeFds[1]);
+  {
+    std::lock_guard lock(mutex_);
+    live_[id].pid = pid;
+    if (live_[id].cancelRequested || stopping_) ::kill(pid, stopping_ ? SIGKILL : SIGTERM);
+  }
+  // The progress lines (JSON) update the job; any other line is kept as
+  // the error text.
+  std::string buffer, lastError;
+  char chunk[4096];
+  for (;;) {
+    const ssize_t n = ::read(pipeFds[0], chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    buffer.append(chunk, size_t(n));
+    for (size_t newline; (newline = buffer.find('\n')) != std::string::npos;) {
+      const std::string line = buffer.substr(0, newline);
+      buffer.erase(0, newline + 1);
+      const auto j = nlohmann::json::parse(line, nullptr, false);
+      if (!j.is_object() || !j.contains("event")) {
+        if (!line.empty()) lastError = line;
+        continue;
+      }
+      std::lock_guard lock(mutex_);
+      Live& live = live_[id];
+      if (j.contains("stage") && j["stage"].is_string()) live.stage = j["stage"];
+      live.percent = j.contains("percent") && j["percent"].is_number() ? std::optional<double>(j["percent"].get<double>()) : std::nullopt;
+      live.eta = j.contains("eta_s") && j["eta_s"].is_number() ? std::optional<double>(j["eta_s"].get<double>()) : std::nullopt;
+    }
+  }
+  ::close(pipeFds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  std::lock_guard lock(mutex_);
+  live_[id].pid = 0;
+  cancelled = live_[id].cancelRequested;
+  exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  error = lastError.rfind("svodag: ", 0) == 0 ? lastError.substr(8) : lastError;
+}
+
+std::map<std::string, uint64_t> JobRunner::countsByState() {
+  std::lock_guard lock(mutex_);
+  std::map<std::string, uint64_t> counts;
+  for (JobState s : {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed, JobState::Cancelled}) counts[jobStateName(s)] = 0;
+  Statement select(db_, "SELECT state, COUNT(*) FROM jobs GROUP BY state");
+  while (select.step()) counts[select.text(0)] = uint64_t(select.number(1));
+  return counts;
+}
+
+JobRunner::Durations JobRunner::durations() {
+  std::lock_guard lock(mutex_);
+  return durations_;
+}
+
+}  // namespace svodag::service

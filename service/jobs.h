@@ -1,0 +1,101 @@
+#pragma once
+// Build jobs: kept in an embedded SQLite database (ROOT/.svodag-serve/jobs.db),
+// run by a bounded pool, each as a child `svodag build` process with its own
+// work directory (ROOT/.work/ID), so that
+//   - the server survives whatever a build does (memory, crashes),
+//   - cancelling is killing the child,
+//   - a server killed mid-build (its children die with it: PR_SET_PDEATHSIG)
+//     finds the job "running" when it starts again, queues it first, and the
+//     build resumes from its work directory: the same bytes as a build never
+//     interrupted (the out-of-core build's resume, pipeline/workdir.h).
+// A job's DAG is ROOT/ID.svdag, written atomically by the build.
+#include <sqlite3.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace svodag::service {
+
+enum class JobState { Queued, Running, Done, Failed, Cancelled };
+std::string jobStateName(JobState s);
+
+struct BuildRequest {
+  std::string inputPath;   // absolute: under --inputs, or the uploaded file
+  std::string inputName;   // as the client gave it ("upload.ply" for uploads)
+  bool uploaded = false;   // the input is ours to delete when the job ends
+  int depth = 12;
+  std::string mode = "conservative";
+  std::string fill = "surface";
+};
+
+struct JobStatus {
+  std::string id;
+  JobState state = JobState::Queued;
+  BuildRequest request;
+  std::string stage;                // of a running build
+  std::optional<double> percent;    // of the stage
+  std::optional<double> etaSeconds; // of the stage
+  std::string error;
+  double created = 0, started = 0, finished = 0;  // Unix seconds; 0: not yet
+};
+
+struct RunnerConfig {
+  std::string root;
+  std::string svodagBinary;  // the `svodag` that builds
+  int maxRunning = 1;        // builds at once; the rest queue
+  int threadsPerBuild = 0;   // --threads of each build (0: its default)
+  std::string memoryPerBuild;  // --memory of each build ("" : its default)
+};
+
+class JobRunner {
+ public:
+  explicit JobRunner(RunnerConfig config);  // opens (or creates) the database; jobs left running are queued again
+  ~JobRunner();                             // stops the workers and kills running builds (they resume next time)
+
+  void start();
+  std::string submit(const BuildRequest& request);  // the new job's id
+  std::optional<JobStatus> status(const std::string& id);
+  // False when there is no such job; cancelling a finished job changes nothing.
+  bool cancel(const std::string& id);
+
+  std::map<std::string, uint64_t> countsByState();
+  struct Durations {
+    std::vector<double> bounds;          // histogram bucket upper bounds, seconds
+    std::vector<uint64_t> counts;        // cumulative, one per bound, then +Inf
+    double sum = 0;
+    uint64_t count = 0;
+  };
+  Durations durations();
+
+ private:
+  struct Live {
+    pid_t pid = 0;
+    bool cancelRequested = false;
+    std::string stage;
+    std::optional<double> percent, eta;
+  };
+  void work();
+  void run(const std::string& id);
+  void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode, bool& cancelled);
+  void setState(const std::string& id, JobState state, const std::string& error);
+  std::optional<JobStatus> loadLocked(const std::string& id);
+
+  RunnerConfig config_;
+  std::mutex mutex_;  // the database, the queue and `live_`
+  std::condition_variable wake_;
+  sqlite3* db_ = nullptr;
+  std::vector<std::string> queue_;  // job ids, oldest first
+  std::map<std::string, Live> live_;
+  std::vector<std::thread> workers_;
+  bool stopping_ = false;
+  Durations durations_;
+};
+
+}  // namespace svodag::service

@@ -1,0 +1,56 @@
+#include "service/paths.h"
+
+#include <sys/stat.h>
+
+#include <climits>
+#include <cstdlib>
+
+namespace svodag::service {
+
+bool isValidId(std::string_view id) {
+  if (id.empty() || id.size() > 128 || id[0] == '.') return false;
+  for (char c : id)
+    if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' || c == '.')) return false;
+  return true;
+}
+
+namespace {
+
+std::optional<std::string> realPath(const std::string& path) {
+  char buffer[PATH_MAX];
+  if (!::realpath(path.c_str(), buffer)) return std::nullopt;
+  return std::string(buffer);
+}
+
+}  // namespace
+
+ResolvedPath resolveUnder(const std::string& root, std::string_view relative) {
+  ResolvedPath out;
+  if (relative.empty()) return out.error = "empty path", out;
+  if (relative.size() > 1024) return out.error = "path longer than 1024 bytes", out;
+  if (relative.front() == '/') return out.error = "absolute paths are not allowed", out;
+  size_t start = 0;
+  while (start <= relative.size()) {
+    const size_t slash = relative.find('/', start);
+    const std::string_view part = relative.substr(start, slash == std::string_view::npos ? std::string_view::npos : slash - start);
+    if (part.empty() || part == "." || part == "..") return out.error = "path component \"" + std::string(part) + "\" is not allowed", out;
+    if (part.size() > 255) return out.error = "path component longer than 255 bytes", out;
+    for (unsigned char c : part)
+      if (c < 0x20 || c == 0x7f) return out.error = "control characters (or NUL) in the path", out;
+    if (slash == std::string_view::npos) break;
+    start = slash + 1;
+  }
+  const auto realRoot = realPath(root);
+  if (!realRoot) return out.error = "the root " + root + " does not exist", out;
+  const auto real = realPath(*realRoot + "/" + std::string(relative));
+  if (!real) return out.notFound = true, out.error = "no such file", out;
+  // Inside the root, after every symlink is followed.
+  if (real->size() <= realRoot->size() + 1 || real->compare(0, realRoot->size(), *realRoot) != 0 || (*real)[realRoot->size()] != '/')
+    return out.notFound = true, out.error = "no such file", out;
+  struct stat st;
+  if (::stat(real->c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return out.notFound = true, out.error = "not a regular file", out;
+  out.path = *real;
+  return out;
+}
+
+}  // namespace svodag::service

@@ -1,0 +1,28 @@
+#pragma once
+// Names that come in over HTTP, checked before they touch the file system:
+// DAG and job ids, and mesh paths relative to --inputs. Nothing here trusts
+// the caller: `..`, absolute paths, NUL bytes, over-long names and symlinks
+// that lead out of the root are refused.
+#include <optional>
+#include <string>
+#include <string_view>
+
+namespace svodag::service {
+
+// An id is 1..128 of [A-Za-z0-9_.-], not starting with '.', so it can name
+// a file in one directory and never a hidden or temporary one.
+bool isValidId(std::string_view id);
+
+struct ResolvedPath {
+  std::string path;   // absolute, symlinks resolved, inside the root
+  std::string error;  // why not, when path is empty
+  bool notFound = false;  // the name was well-formed but names nothing (inside the root)
+};
+
+// `relative` under `root`: at most 1024 bytes, components of at most 255
+// bytes, no empty, "." or ".." component, not absolute, no NUL or control
+// characters; then resolved (realpath) and required to be a regular file
+// whose real path lies inside the root's real path.
+ResolvedPath resolveUnder(const std::string& root, std::string_view relative);
+
+}  // namespace svodag::service

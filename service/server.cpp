@@ -1,0 +1,769 @@
+#include "service/server.h"
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <microhttpd.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <vector>
+
+#include "core/error.h"
+#include "formats/svdag.h"
+#include "render/render.h"
+#include "render/trace.h"
+#include "service/catalog.h"
+#include "service/jobs.h"
+#include "service/paths.h"
+
+namespace svodag::service {
+
+namespace {
+
+using Json = nlohmann::json;
+
+std::string httpDate(int64_t unixSeconds) {
+  const time_t t = time_t(unixSeconds);
+  struct tm tm;
+  gmtime_r(&t, &tm);
+  char text[64];
+  std::strftime(text, sizeof text, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+  return text;
+}
+
+std::string isoDate(double unixSeconds) {
+  if (unixSeconds <= 0) return "";
+  const time_t t = time_t(unixSeconds);
+  struct tm tm;
+  gmtime_r(&t, &tm);
+  char text[64];
+  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return text;
+}
+
+// What a request needs between the calls libmicrohttpd makes for it.
+struct Request {
+  std::string route = "other";  // the route's template, for /metrics
+  bool started = false;
+  // POST /v1/builds
+  bool upload = false;
+  std::string body;          // JSON body
+  std::string uploadPath;    // the mesh being received
+  int uploadFd = -1;
+  uint64_t received = 0;
+  bool tooLarge = false;
+  bool writeFailed = false;
+  unsigned status = 0;
+  uint64_t bytesPlanned = 0;  // body bytes of the response
+  ~Request() {
+    if (uploadFd >= 0) ::close(uploadFd);
+  }
+};
+
+// One part of a multipart/byteranges body: literal text, or a range of the file.
+struct Segment {
+  std::string text;
+  uint64_t offset = 0, length = 0;  // file bytes when text is empty
+};
+struct MultipartBody {
+  int fd = -1;
+  std::vector<Segment> segments;
+  ~MultipartBody() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+ssize_t readMultipart(void* cls, uint64_t pos, char* buf, size_t max) {
+  auto* body = static_cast<MultipartBody*>(cls);
+  uint64_t at = 0;
+  for (const Segment& s : body->segments) {
+    const uint64_t size = s.text.empty() ? s.length : s.text.size();
+    if (pos < at + size) {
+      const uint64_t within = pos - at;
+      const size_t n = size_t(std::min<uint64_t>(max, size - within));
+      if (!s.text.empty()) {
+        std::memcpy(buf, s.text.data() + within, n);
+        return ssize_t(n);
+      }
+      const ssize_t got = ::pread(body->fd, buf, n, off_t(s.offset + within));
+      return got > 0 ? got : MHD_CONTENT_READER_END_WITH_ERROR;
+    }
+    at += size;
+  }
+  return MHD_CONTENT_READER_END_OF_STREAM;
+}
+
+void freeMultipart(void* cls) { delete static_cast<MultipartBody*>(cls); }
+
+struct ByteRange {
+  uint64_t first = 0, last = 0;  // inclusive
+};
+
+// RFC 9110 ranges of a `size`-byte file: nullopt when malformed; empty when
+// none is satisfiable.
+std::optional<std::vector<ByteRange>> parseRanges(const std::string& header, uint64_t size, std::string& why) {
+  if (header.rfind("bytes=", 0) != 0) return why = "Range must be bytes=...", std::nullopt;
+  std::vector<ByteRange> out;
+  size_t count = 0;
+  std::string rest = header.substr(6);
+  size_t start = 0;
+  while (start <= rest.size()) {
+    size_t comma = rest.find(',', start);
+    std::string part = rest.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    part.erase(0, part.find_first_not_of(" \t"));
+    part.erase(part.find_last_not_of(" \t") + 1);
+    if (++count > 64) return why = "more than 64 ranges", std::nullopt;
+    const size_t dash = part.find('-');
+    if (part.empty() || dash == std::string::npos) return why = "malformed range \"" + part + "\"", std::nullopt;
+    const std::string a = part.substr(0, dash), b = part.substr(dash + 1);
+    auto number = [&](const std::string& s, uint64_t& v) {
+      if (s.empty() || s.size() > 19 || s.find_first_not_of("0123456789") != std::string::npos) return false;
+      v = std::stoull(s);
+      return true;
+    };
+    uint64_t first = 0, last = 0;
+    if (a.empty()) {  // suffix: the last b bytes
+      if (!number(b, last)) return why = "malformed range \"" + part + "\"", std::nullopt;
+      if (last > 0 && size > 0) out.push_back({size - std::min(last, size), size - 1});
+    } else {
+      if (!number(a, first) || (!b.empty() && !number(b, last))) return why = "malformed range \"" + part + "\"", std::nullopt;
+      if (b.empty()) last = size - 1;
+      if (!b.empty() && last < first) return why = "range \"" + part + "\" ends before it starts", std::nullopt;
+      if (first < size) out.push_back({first, std::min(last, size - 1)});
+    }
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return out;
+}
+
+bool etagMatches(const char* header, const std::string& etag) {
+  if (!header) return false;
+  const std::string h = header;
+  if (h.find('*') != std::string::npos) return true;
+  // A list of (possibly weak) tags.
+  size_t at = 0;
+  while ((at = h.find(etag, at)) != std::string::npos) return true;
+  return false;
+}
+
+// Decodes %XX in place except %00 (left as it is, so a NUL can never cut a
+// name short: the name then holds '%' and is refused).
+size_t unescape(void*, struct MHD_Connection*, char* s) {
+  char* out = s;
+  for (char* in = s; *in;) {
+    auto hex = [](char c) { return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1; };
+    if (in[0] == '%' && in[1] && in[2] && hex(in[1]) >= 0 && hex(in[2]) >= 0 && !(in[1] == '0' && in[2] == '0')) {
+      *out++ = char(hex(in[1]) * 16 + hex(in[2]));
+      in += 3;
+    } else {
+      *out++ = *in++;
+    }
+  }
+  *out = 0;
+  return size_t(out - s);
+}
+
+bool constantTimeEqual(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
+
+}  // namespace
+
+struct Server::State {
+  ServerConfig config;
+  Catalog& catalog;
+  JobRunner& jobs;
+  MHD_Daemon* daemon = nullptr;
+  int port = 0;
+  std::mutex metricsMutex;
+  std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
+  std::atomic<uint64_t> bytesSent{0};
+  std::mutex previewMutex;  // one preview rendered at a time
+
+  State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j) {}
+
+  // --- responses ---------------------------------------------------------------
+
+  static void addCommonHeaders(MHD_Response* r) {
+    // Browsers on other origins may read DAGs (reading is public; writing
+    // needs the token, which CORS does not hand out).
+    MHD_add_response_header(r, "Access-Control-Allow-Origin", "*");
+    MHD_add_response_header(r, "Access-Control-Expose-Headers", "ETag, Content-Range, Content-Length, Accept-Ranges, Last-Modified, Location");
+  }
+
+  MHD_Result send(MHD_Connection* c, Request& req, unsigned status, MHD_Response* r, uint64_t bodyBytes) {
+    addCommonHeaders(r);
+    req.status = status;
+    req.bytesPlanned = bodyBytes;
+    const MHD_Result result = MHD_queue_response(c, status, r);
+    MHD_destroy_response(r);
+    return result;
+  }
+
+  MHD_Result sendText(MHD_Connection* c, Request& req, unsigned status, const std::string& body, const char* type) {
+    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+    MHD_add_response_header(r, "Content-Type", type);
+    MHD_add_response_header(r, "Cache-Control", "no-store");
+    return send(c, req, status, r, body.size());
+  }
+
+  MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body) {
+    return sendText(c, req, status, body.dump() + "\n", "application/json");
+  }
+
+  MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message) {
+    return sendJson(c, req, status, Json{{"error", message}, {"status", status}});
+  }
+
+  // --- routes ------------------------------------------------------------------
+
+  MHD_Result handle(MHD_Connection* c, const std::string& url, const std::string& method, Request& req) {
+    if (method == "OPTIONS") {
+      req.route = "OPTIONS";
+      MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
+      MHD_add_response_header(r, "Access-Control-Allow-Methods", "GET, HEAD, POST, DELETE, OPTIONS");
+      MHD_add_response_header(r, "Access-Control-Allow-Headers", "Authorization, Content-Type, Range, If-None-Match, If-Range");
+      MHD_add_response_header(r, "Access-Control-Max-Age", "86400");
+      return send(c, req, MHD_HTTP_NO_CONTENT, r, 0);
+    }
+    auto only = [&](std::initializer_list<const char*> methods) {
+      for (const char* m : methods)
+        if (method == m) return true;
+      return false;
+    };
+    auto notAllowed = [&](const char* allow) {
+      MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
+      MHD_add_response_header(r, "Allow", allow);
+      const std::string body = Json{{"error", "method " + method + " is not allowed here"}, {"status", 405}}.dump() + "\n";
+      MHD_destroy_response(r);
+      MHD_Response* withBody = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+      MHD_add_response_header(withBody, "Allow", allow);
+      MHD_add_response_header(withBody, "Content-Type", "application/json");
+      return send(c, req, MHD_HTTP_METHOD_NOT_ALLOWED, withBody, body.size());
+    };
+    if (url == "/healthz") {
+      req.route = "/healthz";
+      if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      return sendJson(c, req, MHD_HTTP_OK, Json{{"status", "ok"}});
+    }
+    if (url == "/metrics") {
+      req.route = "/metrics";
+      if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      return sendText(c, req, MHD_HTTP_OK, metrics(), "text/plain; version=0.0.4");
+    }
+    if (url == "/v1/dags" || url == "/v1/dags/") {
+      req.route = "/v1/dags";
+      if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      Json list = Json::array();
+      for (const DagInfo& d : catalog.list())
+        list.push_back({{"id", d.id},
+                        {"bytes", d.bytes},
+                        {"depth", d.depth},
+                        {"voxels", d.voxels},
+                        {"created", isoDate(double(d.mtimeNs) / 1e9)},
+                        {"source", Json::parse(d.sourceJson)},
+                        {"checksum", d.checksum},
+                        {"url", "/v1/dags/" + d.id}});
+      return sendJson(c, req, MHD_HTTP_OK, Json{{"dags", list}});
+    }
+    if (url.rfind("/v1/dags/", 0) == 0) {
+      std::string rest = url.substr(9);
+      std::string suffix;
+      if (const size_t slash = rest.find('/'); slash != std::string::npos) suffix = rest.substr(slash), rest = rest.substr(0, slash);
+      if (suffix.empty()) {
+        req.route = "/v1/dags/{id}";
+        if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      } else if (suffix == "/meta") {
+        req.route = "/v1/dags/{id}/meta";
+        if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      } else if (suffix == "/preview.png") {
+        req.route = "/v1/dags/{id}/preview.png";
+        if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      } else {
+        return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
+      }
+      if (!isValidId(rest)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
+      std::string why;
+      const auto dag = catalog.find(rest, &why);
+      if (!dag) {
+        if (why == "no such DAG") return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + rest);
+        return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "the DAG " + rest + " is not valid: " + why);
+      }
+      if (suffix == "/meta") return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
+      if (suffix == "/preview.png") return preview(c, req, *dag);
+      return serveFile(c, req, *dag);
+    }
+    if (url == "/v1/builds" || url == "/v1/builds/") {
+      req.route = "/v1/builds";
+      if (!only({"POST"})) return notAllowed("POST");
+      return startBuild(c, req);
+    }
+    if (url.rfind("/v1/builds/", 0) == 0) {
+      req.route = "/v1/builds/{id}";
+      if (!only({"GET", "HEAD", "DELETE"})) return notAllowed("GET, HEAD, DELETE");
+      const std::string id = url.substr(11);
+      if (!isValidId(id)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid build id");
+      if (method == "DELETE") {
+        if (!authorized(c)) return unauthorized(c, req);
+        if (!jobs.cancel(id)) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
+      }
+      const auto job = jobs.status(id);
+      if (!job) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
+      return sendJson(c, req, MHD_HTTP_OK, jobJson(*job));
+    }
+    return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
+  }
+
+  static Json jobJson(const JobStatus& j) {
+    Json out = {{"id", j.id},
+                {"state", jobStateName(j.state)},
+                {"input", j.request.inputName},
+                {"depth", j.request.depth},
+                {"mode", j.request.mode},
+                {"fill", j.request.fill},
+                {"created", isoDate(j.created)},
+                {"url", "/v1/builds/" + j.id}};
+    if (j.started > 0) out["started"] = isoDate(j.started);
+    if (j.finished > 0) out["finished"] = isoDate(j.finished);
+    if (j.state == JobState::Running) {
+      out["stage"] = j.stage;
+      out["percent"] = j.percent ? Json(*j.percent) : Json(nullptr);
+      out["eta_s"] = j.etaSeconds ? Json(*j.etaSeconds) : Json(nullptr);
+    }
+    if (!j.error.empty()) out["error"] = j.error;
+    if (j.state == JobState::Done) out["dag"] = "/v1/dags/" + j.id;
+    return out;
+  }
+
+  bool authorized(MHD_Connection* c) const {
+    if (config.token.empty()) return true;
+    const char* header = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
+    return header && constantTimeEqual(header, "Bearer " + config.token);
+  }
+
+  MHD_Result unauthorized(MHD_Connection* c, Request& req) {
+    const std::string body = Json{{"error", "a bearer token is needed to build"}, {"status", 401}}.dump() + "\n";
+    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+    MHD_add_response_header(r, "WWW-Authenticate", "Bearer");
+    MHD_add_response_header(r, "Content-Type", "application/json");
+    return send(c, req, MHD_HTTP_UNAUTHORIZED, r, body.size());
+  }
+
+  // --- the DAG file --------------------------------------------------------------
+
+  MHD_Result serveFile(MHD_Connection* c, Request& req, DagInfo dag) {
+    // Open first, then make sure the file opened is the one validated (a
+    // rename may have replaced it in between: look it up again).
+    int fd = -1;
+    for (int attempt = 0; attempt < 3; ++attempt) {
+      fd = ::open(dag.path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+      if (fd < 0) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + dag.id);
+      struct stat st;
+      if (::fstat(fd, &st) == 0 && uint64_t(st.st_ino) == dag.inode && uint64_t(st.st_size) == dag.bytes) break;
+      ::close(fd);
+      fd = -1;
+      std::string why;
+      const auto again = catalog.find(dag.id, &why);
+      if (!again) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + dag.id);
+      dag = *again;
+    }
+    if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " is being replaced; try again");
+    const std::string etag = "\"" + dag.checksum + "\"";
+    const std::string lastModified = httpDate(dag.mtimeNs / 1000000000);
+    auto headers = [&](MHD_Response* r) {
+      MHD_add_response_header(r, "ETag", etag.c_str());
+      MHD_add_response_header(r, "Last-Modified", lastModified.c_str());
+      MHD_add_response_header(r, "Cache-Control", "public, no-cache");  // cache, but revalidate: ids can be rebuilt
+      MHD_add_response_header(r, "Accept-Ranges", "bytes");
+    };
+    if (etagMatches(MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match"), etag)) {
+      ::close(fd);
+      MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
+      headers(r);
+      return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);
+    }
+    const char* range = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Range");
+    const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
+    if (range && ifRange && std::string(ifRange) != etag) range = nullptr;  // changed since: the whole file
+    if (!range) {
+      MHD_Response* r = MHD_create_response_from_fd64(dag.bytes, fd);
+      MHD_add_response_header(r, "Content-Type", "application/octet-stream");
+      headers(r);
+      return send(c, req, MHD_HTTP_OK, r, dag.bytes);
+    }
+    std::string why;
+    const auto ranges = parseRanges(range, dag.bytes, why);
+    if (!ranges || ranges->empty()) {
+      ::close(fd);
+      const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
+      const std::string body =
+          Json{{"error", ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why}, {"status", status}}.dump() + "\n";
+      MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+      MHD_add_response_header(r, "Content-Type", "application/json");
+      const std::string contentRange = "bytes */" + std::to_string(dag.bytes);
+      MHD_add_response_header(r, "Content-Range", contentRange.c_str());
+      return send(c, req, status, r, body.size());
+    }
+    if (ranges->size() == 1) {
+      const ByteRange& b = ranges->front();
+      MHD_Response* r = MHD_create_response_from_fd_at_offset64(b.last - b.first + 1, fd, b.first);
+      MHD_add_response_header(r, "Content-Type", "application/octet-stream");
+      const std::string contentRange = "bytes " + std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes);
+      MHD_add_response_header(r, "Content-Range", contentRange.c_str());
+      headers(r);
+      return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, b.last - b.first + 1);
+    }
+    // Several ranges: multipart/byteranges.
+    auto* body = new MultipartBody;
+    body->fd = fd;
+    const std::string boundary = "svodag-" + dag.checksum;
+    uint64_t total = 0;
+    for (const ByteRange& b : *ranges) {
+      body->segments.push_back({"\r\n--" + boundary + "\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes " +
+                                std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes) + "\r\n\r\n"});
+      body->segments.push_back({"", b.first, b.last - b.first + 1});
+    }
+    body->segments.push_back({"\r\n--" + boundary + "--\r\n"});
+    for (const Segment& s : body->segments) total += s.text.empty() ? s.length : s.text.size();
+    MHD_Response* r = MHD_create_response_from_callback(total, 64 * 1024, &readMultipart, body, &freeMultipart);
+    const std::string type = "multipart/byteranges; boundary=" + boundary;
+    MHD_add_response_header(r, "Content-Type", type.c_str());
+    headers(r);
+    return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, total);
+  }
+
+  // --- previews ------------------------------------------------------------------
+
+  MHD_Result preview(MHD_Connection* c, Request& req, const DagInfo& dag) {
+    int width = 512, height = 512;
+    double azimuth = 35, elevation = 20;
+    std::string bad;
+    struct Args {
+      int *width, *height;
+      double *azimuth, *elevation;
+      std::string* bad;
+    } args{&width, &height, &azimuth, &elevation, &bad};
+    MHD_get_connection_values(
+        c, MHD_GET_ARGUMENT_KIND,
+        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
+          auto* a = static_cast<Args*>(cls);
+          const std::string k = key, v = value ? value : "";
+          char* end = nullptr;
+          const double x = std::strtod(v.c_str(), &end);
+          const bool number = !v.empty() && end && *end == 0 && std::isfinite(x);
+          if (k == "width" || k == "height") {
+            if (!number || x != std::floor(x) || x < 1 || x > 4096) *a->bad = k + " must be a whole number 1..4096";
+            else *(k == "width" ? a->width : a->height) = int(x);
+          } else if (k == "azimuth" || k == "elevation") {
+            const double limit = k == "azimuth" ? 360 : 90;
+            if (!number || x < -limit || x > limit) *a->bad = k + " must be a number in -" + std::to_string(int(limit)) + ".." + std::to_string(int(limit));
+            else *(k == "azimuth" ? a->azimuth : a->elevation) = x;
+          } else {
+            *a->bad = "unknown parameter " + k;
+          }
+          return MHD_YES;
+        },
+        &args);
+    if (!bad.empty()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, bad);
+    if (int64_t(width) * height > config.maxPreviewPixels)
+      return sendError(c, req, MHD_HTTP_BAD_REQUEST, "at most " + std::to_string(config.maxPreviewPixels) + " pixels");
+    // Cached per DAG checksum and parameters: a rebuilt DAG gets new pictures.
+    char name[160];
+    std::snprintf(name, sizeof name, "%s-%dx%d-%g-%g.png", dag.checksum.c_str(), width, height, azimuth, elevation);
+    const std::string dir = config.root + "/.svodag-serve/previews";
+    const std::string path = dir + "/" + name;
+    {
+      std::lock_guard lock(previewMutex);
+      if (!std::filesystem::exists(path)) {
+        try {
+          std::filesystem::create_directories(dir);
+          const SvdagFile file = SvdagFile::open(dag.path);
+          const auto tracer = makeDagTracer(file.contents().dag);
+          Scene scene;
+          scene.width = width, scene.height = height;
+          scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
+          scene.threads = 1;
+          writeImage(render(*tracer, file.contents().transform, scene), path);
+        } catch (const Error& e) {
+          return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
+        }
+      }
+    }
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    struct stat st;
+    if (fd < 0 || ::fstat(fd, &st) != 0) {
+      if (fd >= 0) ::close(fd);
+      return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: cannot read the cached picture");
+    }
+    MHD_Response* r = MHD_create_response_from_fd64(uint64_t(st.st_size), fd);
+    MHD_add_response_header(r, "Content-Type", "image/png");
+    const std::string etag = "\"" + std::string(name) + "\"";
+    MHD_add_response_header(r, "ETag", etag.c_str());
+    MHD_add_response_header(r, "Cache-Control", "public, max-age=3600");
+    return send(c, req, MHD_HTTP_OK, r, uint64_t(st.st_size));
+  }
+
+  // --- builds --------------------------------------------------------------------
+
+  // Parameters from a JSON body or from the query string of an upload.
+  std::optional<std::string> readParameters(const Json& j, BuildRequest& r) {
+    static const char* known[] = {"input", "depth", "mode", "fill", "format"};
+    for (const auto& [k, v] : j.items()) {
+      if (std::find_if(std::begin(known), std::end(known), [&](const char* n) { return k == n; }) == std::end(known))
+        return "unknown parameter \"" + k + "\"";
+    }
+    if (j.contains("depth")) {
+      if (!j["depth"].is_number_integer() || j["depth"].get<int64_t>() < 3 || j["depth"].get<int64_t>() > 20)
+        return std::string("depth must be a whole number 3..20");
+      r.depth = j["depth"].get<int>();
+    }
+    if (j.contains("mode")) {
+      const std::string m = j["mode"].is_string() ? j["mode"].get<std::string>() : "";
+      if (m != "conservative" && m != "thin" && m != "sample" && m != "exact") return std::string("mode must be conservative, thin, sample or exact");
+      r.mode = m;
+    }
+    if (j.contains("fill")) {
+      const std::string f = j["fill"].is_string() ? j["fill"].get<std::string>() : "";
+      if (f != "surface" && f != "solid") return std::string("fill must be surface or solid");
+      r.fill = f;
+    }
+    return std::nullopt;
+  }
+
+  MHD_Result startBuild(MHD_Connection* c, Request& req) {
+    if (req.tooLarge) {
+      if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath);
+      return sendError(c, req, MHD_HTTP_CONTENT_TOO_LARGE, "the body is larger than " + std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
+    }
+    BuildRequest build;
+    if (!req.upload) {
+      const Json j = Json::parse(req.body, nullptr, false);
+      if (j.is_discarded() || !j.is_object()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "the body is not a JSON object");
+      if (auto bad = readParameters(j, build)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, *bad);
+      if (j.contains("format")) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "format is for uploads");
+      if (!j.contains("input") || !j["input"].is_string()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "input must be the path of a mesh under --inputs");
+      if (config.inputs.empty()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "this server builds from uploads only (no --inputs)");
+      const std::string input = j["input"];
+      if (input.find('\0') != std::string::npos) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "NUL in the input path");
+      const ResolvedPath resolved = resolveUnder(config.inputs, input);
+      if (resolved.path.empty())
+        return sendError(c, req, resolved.notFound ? MHD_HTTP_NOT_FOUND : MHD_HTTP_BAD_REQUEST, "input \"" + input + "\": " + resolved.error);
+      build.inputPath = resolved.path;
+      build.inputName = input;
+    } else {
+      if (req.writeFailed) {
+        std::filesystem::remove(req.uploadPath);
+        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload (disk full?)");
+      }
+      Json j = Json::object();
+      std::string bad;
+      struct Collect {
+        Json* j;
+        std::string* bad;
+      } collect{&j, &bad};
+      MHD_get_connection_values(
+          c, MHD_GET_ARGUMENT_KIND,
+          [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
+            auto* a = static_cast<Collect*>(cls);
+            const std::string k = key, v = value ? value : "";
+            if (k == "depth") {
+              char* end = nullptr;
+              const long x = std::strtol(v.c_str(), &end, 10);
+              if (v.empty() || *end != 0) *a->bad = "depth must be a whole number 3..20";
+              else (*a->j)[k] = x;
+            } else {
+              (*a->j)[k] = v;
+            }
+            return MHD_YES;
+          },
+          &collect);
+      auto fail = [&](unsigned status, const std::string& message) {
+        std::filesystem::remove(req.uploadPath);
+        return sendError(c, req, status, message);
+      };
+      if (!bad.empty()) return fail(MHD_HTTP_BAD_REQUEST, bad);
+      if (j.contains("input")) return fail(MHD_HTTP_BAD_REQUEST, "input is for builds from --inputs (a JSON body)");
+      if (auto problem = readParameters(j, build)) return fail(MHD_HTTP_BAD_REQUEST, *problem);
+      const std::string format = j.contains("format") ? j["format"].get<std::string>() : "";
+      if (format != "ply" && format != "obj" && format != "stl" && format != "off" && format != "drc")
+        return fail(MHD_HTTP_BAD_REQUEST, "format must be ply, obj, stl, off or drc (the upload's mesh format)");
+      if (req.received == 0) return fail(MHD_HTTP_BAD_REQUEST, "the upload is empty");
+      // The build reads the format from the extension.
+      const std::string named = req.uploadPath + "." + format;
+      std::filesystem::rename(req.uploadPath, named);
+      req.uploadPath.clear();
+      build.inputPath = named;
+      build.inputName = "upload." + format;
+      build.uploaded = true;
+    }
+    const std::string id = jobs.submit(build);
+    const std::string location = "/v1/builds/" + id;
+    const std::string body = Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}.dump() + "\n";
+    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+    MHD_add_response_header(r, "Content-Type", "application/json");
+    MHD_add_response_header(r, "Location", location.c_str());
+    return send(c, req, MHD_HTTP_ACCEPTED, r, body.size());
+  }
+
+  // Called for each piece of a POST body; false: stop reading it.
+  void receive(MHD_Connection* c, Request& req, const char* data, size_t size) {
+    if (req.tooLarge || req.writeFailed) return;
+    req.received += size;
+    if (!req.upload) {
+      if (req.received > 65536) return void(req.tooLarge = true);
+      req.body.append(data, size);
+      return;
+    }
+    if (req.received > config.maxUploadBytes) {
+      req.tooLarge = true;
+      ::close(req.uploadFd);
+      req.uploadFd = -1;
+      return;
+    }
+    while (size > 0) {
+      const ssize_t n = ::write(req.uploadFd, data, size);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        req.writeFailed = true;
+        ::close(req.uploadFd);
+        req.uploadFd = -1;
+        return;
+      }
+      data += n, size -= size_t(n);
+    }
+  }
+
+  // --- metrics -------------------------------------------------------------------
+
+  std::string metrics() {
+    std::string out;
+    out += "# HELP svodag_http_requests_total HTTP requests by route and status.\n# TYPE svodag_http_requests_total counter\n";
+    {
+      std::lock_guard lock(metricsMutex);
+      for (const auto& [key, count] : requests)
+        out += "svodag_http_requests_total{route=\"" + key.first + "\",status=\"" + std::to_string(key.second) + "\"} " + std::to_string(count) + "\n";
+    }
+    out += "# HELP svodag_http_response_bytes_total Body bytes of the responses sent in full.\n# TYPE svodag_http_response_bytes_total counter\n";
+    out += "svodag_http_response_bytes_total " + std::to_string(bytesSent.load()) + "\n";
+    out += "# HELP svodag_builds Builds by state.\n# TYPE svodag_builds gauge\n";
+    for (const auto& [state, count] : jobs.countsByState()) out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
+    const JobRunner::Durations d = jobs.durations();
+    out += "# HELP svodag_build_duration_seconds Wall time of the builds this server finished.\n# TYPE svodag_build_duration_seconds histogram\n";
+    for (size_t b = 0; b < d.bounds.size(); ++b) {
+      char le[32];
+      std::snprintf(le, sizeof le, "%g", d.bounds[b]);
+      out += "svodag_build_duration_seconds_bucket{le=\"" + std::string(le) + "\"} " + std::to_string(d.counts[b]) + "\n";
+    }
+    out += "svodag_build_duration_seconds_bucket{le=\"+Inf\"} " + std::to_string(d.counts.back()) + "\n";
+    char sum[64];
+    std::snprintf(sum, sizeof sum, "%.6f", d.sum);
+    out += "svodag_build_duration_seconds_sum " + std::string(sum) + "\nsvodag_build_duration_seconds_count " + std::to_string(d.count) + "\n";
+    return out;
+  }
+
+  void completed(Request& req, MHD_RequestTerminationCode how) {
+    if (req.status == 0) return;
+    std::lock_guard lock(metricsMutex);
+    ++requests[{req.route, req.status}];
+    if (how == MHD_REQUEST_TERMINATED_COMPLETED_OK) bytesSent += req.bytesPlanned;
+  }
+
+  // --- libmicrohttpd's callbacks -------------------------------------------------
+
+  static MHD_Result access(void* cls, MHD_Connection* c, const char* url, const char* method, const char*, const char* uploadData,
+                           size_t* uploadSize, void** context) {
+    auto* self = static_cast<State*>(cls);
+    auto* req = static_cast<Request*>(*context);
+    const std::string m = method;
+    if (!req) {
+      req = new Request;
+      *context = req;
+      if (m == "POST" && std::string(url).rfind("/v1/builds", 0) == 0) {
+        if (!self->authorized(c)) return self->unauthorized(c, *req);
+        const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
+        req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
+        if (req->upload) {
+          const std::string dir = self->config.root + "/.uploads";
+          std::string path = dir + "/upload-XXXXXX";
+          const int fd = ::mkstemp(path.data());
+          if (fd < 0) return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
+          req->uploadFd = fd;
+          req->uploadPath = path;
+        }
+      }
+      return MHD_YES;
+    }
+    if (req->status != 0) {  // answered already (a refusal before the body): drop the rest
+      *uploadSize = 0;
+      return MHD_YES;
+    }
+    if (*uploadSize > 0) {
+      self->receive(c, *req, uploadData, *uploadSize);
+      *uploadSize = 0;
+      return MHD_YES;
+    }
+    if (req->uploadFd >= 0) {
+      ::close(req->uploadFd);
+      req->uploadFd = -1;
+    }
+    try {
+      return self->handle(c, url, m, *req);
+    } catch (const std::exception& e) {
+      return self->sendError(c, *req, MHD_HTTP_INTERNAL_SERVER_ERROR, e.what());
+    }
+  }
+
+  static void done(void* cls, MHD_Connection*, void** context, MHD_RequestTerminationCode how) {
+    auto* req = static_cast<Request*>(*context);
+    if (!req) return;
+    static_cast<State*>(cls)->completed(*req, how);
+    if (!req->uploadPath.empty()) {
+      std::error_code ignored;
+      std::filesystem::remove(req->uploadPath, ignored);  // an upload never handed to a job
+    }
+    delete req;
+    *context = nullptr;
+  }
+};
+
+Server::Server(ServerConfig config, Catalog& catalog, JobRunner& jobs)
+    : state_(std::make_unique<State>(std::move(config), catalog, jobs)) {}
+
+Server::~Server() {
+  if (state_->daemon) MHD_stop_daemon(state_->daemon);
+}
+
+void Server::start() {
+  State& s = *state_;
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(uint16_t(s.config.port));
+  if (::inet_pton(AF_INET, s.config.host.c_str(), &address.sin_addr) != 1)
+    throw Error(ErrorKind::Usage, "--host " + s.config.host + ": not an IPv4 address");
+  s.daemon = MHD_start_daemon(
+      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG, uint16_t(s.config.port), nullptr, nullptr, &State::access, &s,
+      MHD_OPTION_SOCK_ADDR, reinterpret_cast<sockaddr*>(&address), MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)),
+      MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections), MHD_OPTION_CONNECTION_TIMEOUT, unsigned(s.config.timeoutSeconds),
+      MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(s.config.maxRequestHeaderBytes + 16384), MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s,
+      MHD_OPTION_UNESCAPE_CALLBACK, &unescape, nullptr, MHD_OPTION_LISTENING_ADDRESS_REUSE, 1u, MHD_OPTION_END);
+  if (!s.daemon) throw Error(ErrorKind::Io, "cannot listen on " + s.config.host + ":" + std::to_string(s.config.port));
+  const MHD_DaemonInfo* info = MHD_get_daemon_info(s.daemon, MHD_DAEMON_INFO_BIND_PORT);
+  s.port = info ? int(info->port) : s.config.port;
+}
+
+int Server::port() const { return state_->port; }
+
+}  // namespace svodag::service

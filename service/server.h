@@ -1,0 +1,41 @@
+#pragma once
+// svodag-serve's HTTP side (libmicrohttpd: epoll, a small thread pool,
+// sendfile for file bodies, its connection limit and inactivity timeout).
+// The routes are in docs/openapi.yaml; the server follows it.
+#include <cstdint>
+#include <memory>
+#include <string>
+
+namespace svodag::service {
+
+class Catalog;
+class JobRunner;
+
+struct ServerConfig {
+  std::string root;    // the DAGs: ROOT/ID.svdag
+  std::string inputs;  // meshes a build may name; "" : builds from uploads only
+  std::string host = "127.0.0.1";
+  int port = 8080;     // 0: any free port (Server::port() says which)
+  std::string token;   // bearer token for POST and DELETE; "" : none needed
+  uint64_t maxUploadBytes = uint64_t{1} << 30;
+  int maxConnections = 1024;
+  int timeoutSeconds = 30;          // a connection idle this long is closed
+  size_t maxRequestHeaderBytes = 16384;
+  int threads = 2;
+  int maxPreviewPixels = 2048 * 2048;
+};
+
+class Server {
+ public:
+  Server(ServerConfig config, Catalog& catalog, JobRunner& jobs);
+  ~Server();
+  void start();  // throws svodag::Error when the port cannot be bound
+  int port() const;
+
+  struct State;
+
+ private:
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace svodag::service
