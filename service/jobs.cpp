@@ -260,7 +260,8 @@ void JobRunner::run(const std::string& id) {
       std::lock_guard lock(mutex_);
       if (stopping_) return;  // killed with the server: it stays "running" and resumes
     }
-    if (cancelled) {
+    // A build that finished before the cancel reached it is done.
+    if (cancelled && exitCode != 0) {
       std::error_code ignored;
       std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
       if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
@@ -304,6 +305,12 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
     // work directory over.
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
+    // The server blocks SIGTERM (it waits for it) and ignores SIGPIPE; both
+    // would pass through exec to the build, which must die on SIGTERM.
+    sigset_t none;
+    sigemptyset(&none);
+    ::sigprocmask(SIG_SETMASK, &none, nullptr);
+    ::signal(SIGPIPE, SIG_DFL);
     ::dup2(pipeFds[1], 2);
     const int devNull = ::open("/dev/null", O_RDWR);
     ::dup2(devNull, 0);
