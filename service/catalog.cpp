@@ -1,6 +1,8 @@
 #include "service/catalog.h"
 
 #include <dirent.h>
+#include <fcntl.h>
+#include <unistd.h>
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -20,8 +22,10 @@ namespace {
 constexpr const char* kExtension = ".svdag";
 
 
-DagInfo describe(const std::string& id, const std::string& path, const struct stat& st) {
-  const SvdagFile file = SvdagFile::open(path);
+// Validates the open file `fd` (through /proc/self/fd, so the bytes checked
+// are the inode held, whatever happens to the path meanwhile).
+DagInfo describe(const std::string& id, const std::string& path, const struct stat& st, int fd) {
+  const SvdagFile file = SvdagFile::open("/proc/self/fd/" + std::to_string(fd));
   const SvdagContents& c = file.contents();
   DagInfo info;
   info.id = id;
@@ -70,6 +74,10 @@ DagInfo describe(const std::string& id, const std::string& path, const struct st
 
 }  // namespace
 
+OpenFile::~OpenFile() {
+  if (fd >= 0) ::close(fd);
+}
+
 Catalog::Catalog(std::string root) : root_(std::move(root)) {}
 
 std::optional<DagInfo> Catalog::lookupLocked(const std::string& id, std::string* error) {
@@ -77,6 +85,8 @@ std::optional<DagInfo> Catalog::lookupLocked(const std::string& id, std::string*
     if (error) *error = "not a valid id";
     return std::nullopt;
   }
+  const auto now = std::chrono::steady_clock::now();
+  if (auto it = cache_.find(id); it != cache_.end() && it->second.info && now - it->second.checked < kRecheck) return it->second.info;
   const std::string path = root_ + "/" + id + kExtension;
   struct stat st;
   // lstat: a symlink is not followed, so nothing outside the root is served.
@@ -88,13 +98,26 @@ std::optional<DagInfo> Catalog::lookupLocked(const std::string& id, std::string*
   const int64_t mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
   Cached& cached = cache_[id];
   if (cached.inode != uint64_t(st.st_ino) || cached.bytes != uint64_t(st.st_size) || cached.mtimeNs != mtimeNs) {
-    cached = {uint64_t(st.st_ino), uint64_t(st.st_size), mtimeNs, std::nullopt, ""};
+    cached = {uint64_t(st.st_ino), uint64_t(st.st_size), mtimeNs, now, std::nullopt, ""};
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+    struct stat opened;
+    if (fd < 0 || ::fstat(fd, &opened) != 0) {
+      if (fd >= 0) ::close(fd);
+      cache_.erase(id);
+      if (error) *error = "no such DAG";
+      return std::nullopt;
+    }
+    auto file = std::make_shared<const OpenFile>(fd);
     try {
-      cached.info = describe(id, path, st);
+      cached.info = describe(id, path, opened, fd);
+      cached.info->file = std::move(file);
+      cached.inode = uint64_t(opened.st_ino), cached.bytes = uint64_t(opened.st_size);
+      cached.mtimeNs = int64_t(opened.st_mtim.tv_sec) * 1000000000 + opened.st_mtim.tv_nsec;
     } catch (const Error& e) {
       cached.error = e.what();
     }
   }
+  cached.checked = now;
   if (!cached.info && error) *error = cached.error;
   return cached.info;
 }

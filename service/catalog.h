@@ -5,14 +5,30 @@
 // mtime changes; a file that fails is not listed and not served. Outputs are
 // renamed into place whole, and temporaries start with '.', so a
 // half-written DAG is never visible here. Symlinks in the root are ignored.
+//
+// Each valid file is held open: requests read the very inode that was
+// validated, with no open() of their own. The path is looked at again at
+// most every kRecheck (a file renamed over the old one is picked up then;
+// until then the old, whole version is served with its own ETag).
+#include <chrono>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
 
 namespace svodag::service {
+
+// An open file descriptor, closed when the last user lets go.
+struct OpenFile {
+  int fd = -1;
+  explicit OpenFile(int f) : fd(f) {}
+  ~OpenFile();
+  OpenFile(const OpenFile&) = delete;
+  OpenFile& operator=(const OpenFile&) = delete;
+};
 
 struct DagInfo {
   std::string id;
@@ -25,10 +41,13 @@ struct DagInfo {
   std::string checksum;  // the header checksum (covers every section), 16 hex digits: the ETag
   std::string sourceJson;  // the "sources" of the file's metadata, as JSON ("null" if none)
   std::string metaJson;    // header, level table with byte offsets, metadata: GET /v1/dags/{id}/meta
+  std::shared_ptr<const OpenFile> file;  // the validated file, open
 };
 
 class Catalog {
  public:
+  static constexpr std::chrono::milliseconds kRecheck{200};
+
   explicit Catalog(std::string root);
 
   std::vector<DagInfo> list();
@@ -40,6 +59,7 @@ class Catalog {
   struct Cached {
     uint64_t inode = 0, bytes = 0;
     int64_t mtimeNs = 0;
+    std::chrono::steady_clock::time_point checked;
     std::optional<DagInfo> info;
     std::string error;
   };

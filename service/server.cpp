@@ -173,6 +173,9 @@ size_t unescape(void*, struct MHD_Connection*, char* s) {
   return size_t(out - s);
 }
 
+// Ranges up to this size are read and sent from memory.
+constexpr uint64_t kSmallBody = 256 * 1024;
+
 bool constantTimeEqual(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
   unsigned char diff = 0;
@@ -365,22 +368,10 @@ struct Server::State {
   // --- the DAG file --------------------------------------------------------------
 
   MHD_Result serveFile(MHD_Connection* c, Request& req, DagInfo dag) {
-    // Open first, then make sure the file opened is the one validated (a
-    // rename may have replaced it in between: look it up again).
-    int fd = -1;
-    for (int attempt = 0; attempt < 3; ++attempt) {
-      fd = ::open(dag.path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
-      if (fd < 0) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + dag.id);
-      struct stat st;
-      if (::fstat(fd, &st) == 0 && uint64_t(st.st_ino) == dag.inode && uint64_t(st.st_size) == dag.bytes) break;
-      ::close(fd);
-      fd = -1;
-      std::string why;
-      const auto again = catalog.find(dag.id, &why);
-      if (!again) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + dag.id);
-      dag = *again;
-    }
-    if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " is being replaced; try again");
+    // The catalogue holds the validated file open: read that inode. A body
+    // that libmicrohttpd sends later gets its own descriptor (it closes it).
+    const int held = dag.file->fd;
+    auto ownDescriptor = [&] { return ::fcntl(held, F_DUPFD_CLOEXEC, 0); };
     const std::string etag = "\"" + dag.checksum + "\"";
     const std::string lastModified = httpDate(dag.mtimeNs / 1000000000);
     auto headers = [&](MHD_Response* r) {
@@ -390,7 +381,6 @@ struct Server::State {
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
     if (etagMatches(MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match"), etag)) {
-      ::close(fd);
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       headers(r);
       return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);
@@ -399,6 +389,8 @@ struct Server::State {
     const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
     if (range && ifRange && std::string(ifRange) != etag) range = nullptr;  // changed since: the whole file
     if (!range) {
+      const int fd = ownDescriptor();
+      if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
       MHD_Response* r = MHD_create_response_from_fd64(dag.bytes, fd);
       MHD_add_response_header(r, "Content-Type", "application/octet-stream");
       headers(r);
@@ -407,7 +399,6 @@ struct Server::State {
     std::string why;
     const auto ranges = parseRanges(range, dag.bytes, why);
     if (!ranges || ranges->empty()) {
-      ::close(fd);
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
       const std::string body =
           Json{{"error", ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why}, {"status", status}}.dump() + "\n";
@@ -419,16 +410,36 @@ struct Server::State {
     }
     if (ranges->size() == 1) {
       const ByteRange& b = ranges->front();
-      MHD_Response* r = MHD_create_response_from_fd_at_offset64(b.last - b.first + 1, fd, b.first);
+      const uint64_t length = b.last - b.first + 1;
+      MHD_Response* r = nullptr;
+      if (length <= kSmallBody) {
+        // A small range goes out from memory: headers and body in one write,
+        // where sendfile would take a second system call and packet.
+        void* data = std::malloc(size_t(length));
+        if (data && ::pread(held, data, size_t(length), off_t(b.first)) == ssize_t(length)) {
+          r = MHD_create_response_from_buffer(size_t(length), data, MHD_RESPMEM_MUST_FREE);
+        } else {
+          std::free(data);
+          return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "cannot read the DAG " + dag.id);
+        }
+      } else {
+        const int fd = ownDescriptor();
+        if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
+        r = MHD_create_response_from_fd_at_offset64(length, fd, b.first);
+      }
       MHD_add_response_header(r, "Content-Type", "application/octet-stream");
       const std::string contentRange = "bytes " + std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes);
       MHD_add_response_header(r, "Content-Range", contentRange.c_str());
       headers(r);
-      return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, b.last - b.first + 1);
+      return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, length);
     }
     // Several ranges: multipart/byteranges.
     auto* body = new MultipartBody;
-    body->fd = fd;
+    body->fd = ownDescriptor();
+    if (body->fd < 0) {
+      delete body;
+      return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
+    }
     const std::string boundary = "svodag-" + dag.checksum;
     uint64_t total = 0;
     for (const ByteRange& b : *ranges) {
@@ -754,7 +765,7 @@ void Server::start() {
   if (::inet_pton(AF_INET, s.config.host.c_str(), &address.sin_addr) != 1)
     throw Error(ErrorKind::Usage, "--host " + s.config.host + ": not an IPv4 address");
   s.daemon = MHD_start_daemon(
-      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG, uint16_t(s.config.port), nullptr, nullptr, &State::access, &s,
+      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, uint16_t(s.config.port), nullptr, nullptr, &State::access, &s,
       MHD_OPTION_SOCK_ADDR, reinterpret_cast<sockaddr*>(&address), MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)),
       MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections), MHD_OPTION_CONNECTION_TIMEOUT, unsigned(s.config.timeoutSeconds),
       MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(s.config.maxRequestHeaderBytes + 16384), MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s,
