@@ -13,7 +13,7 @@ packages=(
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
   libmicrohttpd-dev libsqlite3-dev curl  # svodag-serve, and its tests' HTTP client
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
-  python3 time                      # time: /usr/bin/time -v for peak memory in bench/
+  python3 python3-yaml time                      # time: /usr/bin/time -v for peak memory in bench/
   python3-matplotlib                # plots of the benchmarks in docs/
 )
 

@@ -257,6 +257,26 @@ wait_for "$big" done
 expect 200 GET "/v1/dags/$big"
 cmp -s "$work/body" "$work/reference13.svdag" || fail "the resumed build differs from an uninterrupted one"
 
+# Every path and method of docs/openapi.yaml is routed (not the generic 404
+# or a 405).
+openapi=$(dirname "$0")/../docs/openapi.yaml
+python3 - "$openapi" "$base" "$big" <<'PY' || fail "the server does not follow docs/openapi.yaml"
+import sys, urllib.request, urllib.error, yaml
+spec, base, build = yaml.safe_load(open(sys.argv[1])), sys.argv[2], sys.argv[3]
+for path, item in spec["paths"].items():
+    for method in ("get", "head", "post", "delete"):
+        if method not in item:
+            continue
+        url = base + path.replace("{id}", "bunny" if path.startswith("/v1/dags") else build)
+        request = urllib.request.Request(url, method=method.upper(), data=b"{}" if method == "post" else None,
+                                         headers={"Authorization": "Bearer s3cret-token", "Content-Type": "application/json"})
+        try:
+            urllib.request.urlopen(request).read()
+        except urllib.error.HTTPError as e:
+            body = e.read().decode(errors="replace")
+            assert e.code != 405 and "no such resource" not in body, (method, path, e.code, body)
+PY
+
 expect 200 GET /metrics
 grep -q 'svodag_http_requests_total{route="/v1/dags/{id}",status="200"}' "$work/body" || fail "metrics: requests"
 grep -q 'svodag_builds{state="done"}' "$work/body" && grep -q 'svodag_build_duration_seconds_count' "$work/body" || fail "metrics: builds"

@@ -61,7 +61,9 @@ measure() { # measure URL CONNECTIONS [header]
   local url=$1 c=$2 threads=$(( $2 < 2 ? 1 : 2 ))
   shift 2
   local out
-  out=$(wrk -t"$threads" -c"$c" -d"${seconds}s" --latency "$@" "$url")
+  # A 10 s client timeout: at 128 connections a 20 MB body takes seconds, and
+  # wrk's default of 2 s would count its own impatience as errors.
+  out=$(wrk -t"$threads" -c"$c" -d"${seconds}s" --timeout 10s --latency "$@" "$url")
   local rps p50 p99 errors
   rps=$(awk '/^Requests\/sec/ {print $2}' <<<"$out")
   p50=$(awk '$1 == "50%" {print $2}' <<<"$out")
@@ -98,15 +100,15 @@ measure() { # measure URL CONNECTIONS [header]
   done
   echo
   # Memory over a long run: resident set size of svodag-serve, sampled
-  # every 10 s while wrk keeps 16 connections busy with range requests.
+  # every 30 s while wrk keeps 16 connections busy with range requests.
   echo "## Memory over ${soak} s (16 connections, 4 KiB ranges)"
   echo
   echo "| t (s) | svodag-serve RSS (MB) |"
   echo "|---|---|"
-  wrk -t2 -c16 -d"${soak}s" -H "Range: bytes=4096-8191" "http://127.0.0.1:$port/v1/dags/bunny" >"$work/soak.txt" &
+  wrk -t2 -c16 -d"${soak}s" --timeout 10s -H "Range: bytes=4096-8191" "http://127.0.0.1:$port/v1/dags/bunny" >"$work/soak.txt" &
   wrk_pid=$!
-  for t in $(seq 0 10 "$soak"); do
-    [ "$t" -gt 0 ] && sleep 10
+  for t in $(seq 0 30 "$soak"); do
+    [ "$t" -gt 0 ] && sleep 30
     kill -0 "$wrk_pid" 2>/dev/null || break
     rss=$(awk '/VmRSS/ {printf "%.1f", $2 / 1024}' "/proc/$serve_pid/status")
     echo "| $t | $rss |"

@@ -33,6 +33,9 @@ struct Options {
   int size = 1024;
   int threads = 2;
   int svoMaxDepth = 14;
+  // OpenVDB needs the voxels decoded: at 65536³ the bunny has 14.7 G voxels,
+  // some 12 GB as bricks and far more as an OpenVDB tree, past this machine.
+  int vdbMaxDepth = 14;
 };
 
 // One frame's time and rays: the best of `repeat` runs.
@@ -163,24 +166,34 @@ int run(const Options& o) {
       }
       // The peers, primary rays from the same camera.
       const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
-      const VdbPeer vdb(decodeDag(dag));
-      PeerResult vdbPrimary = vdb.tracePrimary(camera, o.threads);
       PeerResult embreePrimary = embree.tracePrimary(camera, transform, o.threads);
-      PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
+      const PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
       for (int i = 0; i < 2; ++i) {  // best of 3
-        const PeerResult v = vdb.tracePrimary(camera, o.threads), e = embree.tracePrimary(camera, transform, o.threads);
-        if (v.seconds < vdbPrimary.seconds) vdbPrimary = v;
+        const PeerResult e = embree.tracePrimary(camera, transform, o.threads);
         if (e.seconds < embreePrimary.seconds) embreePrimary = e;
       }
-      const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
       const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
+      std::string vdbCells = "- (needs the voxels decoded: past this machine's memory) | - |", vdbHits = "-";
+      if (depth <= o.vdbMaxDepth) {
+        const VdbPeer vdb(decodeDag(dag));
+        PeerResult vdbPrimary = vdb.tracePrimary(camera, o.threads);
+        for (int i = 0; i < 2; ++i) {
+          const PeerResult v = vdb.tracePrimary(camera, o.threads);
+          if (v.seconds < vdbPrimary.seconds) vdbPrimary = v;
+        }
+        const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
+        char cells[128];
+        std::snprintf(cells, sizeof cells, "%.1f | **%.1f×** |", vdbRate, dagRates.primary / vdbRate);
+        vdbCells = cells;
+        vdbHits = std::to_string(vdbPrimary.hits);
+      }
       char text[512];
-      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | **%.1f×** | %.1f | **%.2f×** | %.1f / %.1f | %llu / %llu / %llu |\n",
-                    grid.c_str(), dagRates.primary, vdbRate, dagRates.primary / vdbRate, embreeRate, dagRates.primary / embreeRate,
-                    dagRates.shadow, embreeShadowRate, static_cast<unsigned long long>(dagRates.hits),
-                    static_cast<unsigned long long>(vdbPrimary.hits), static_cast<unsigned long long>(embreePrimary.hits));
+      std::snprintf(text, sizeof text, "| %s | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
+                    dagRates.primary, vdbCells.c_str(), embreeRate, dagRates.primary / embreeRate, dagRates.shadow, embreeShadowRate,
+                    static_cast<unsigned long long>(dagRates.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
       peerRows += text;
+      std::fprintf(stderr, "%s%s", speedRows.c_str(), text);  // so far, in case a later size does not fit
     }
   }
   std::printf("## Rays per second on %d threads, %dx%d\n\n", o.threads, o.size, o.size);
@@ -211,6 +224,7 @@ int main(int argc, char** argv) {
     else if (a == "--size") o.size = std::stoi(value());
     else if (a == "--threads") o.threads = std::stoi(value());
     else if (a == "--svo-max-depth") o.svoMaxDepth = std::stoi(value());
+    else if (a == "--vdb-max-depth") o.vdbMaxDepth = std::stoi(value());
     else o.scans.push_back(a);
   }
   try {

@@ -1,0 +1,239 @@
+openapi: 3.0.3
+info:
+  title: svodag-serve
+  version: 0.1.0
+  description: |
+    Serves the Sparse Voxel DAG files under --root and builds new ones from
+    meshes under --inputs or uploaded. Reading is public; POST and DELETE
+    need `Authorization: Bearer TOKEN` when the server runs with
+    --token-file. Every error is JSON: {"error": "...", "status": N}.
+    Every response carries `Access-Control-Allow-Origin: *`.
+servers:
+  - url: http://127.0.0.1:8080
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+  schemas:
+    Error:
+      type: object
+      required: [error, status]
+      properties:
+        error: {type: string}
+        status: {type: integer}
+    Dag:
+      type: object
+      required: [id, bytes, depth, voxels, created, source, checksum, url]
+      properties:
+        id: {type: string, pattern: '^[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}$'}
+        bytes: {type: integer}
+        depth: {type: integer}
+        voxels: {type: integer}
+        created: {type: string, format: date-time, description: the file's modification time}
+        source: {description: 'the "sources" of the file''s metadata (input file names and sizes), or null'}
+        checksum: {type: string, description: XXH3-64 of the header (which covers every section), 16 hex digits; the ETag}
+        url: {type: string}
+    Build:
+      type: object
+      required: [id, state, input, depth, mode, fill, created, url]
+      properties:
+        id: {type: string}
+        state: {type: string, enum: [queued, running, done, failed, cancelled]}
+        input: {type: string}
+        depth: {type: integer}
+        mode: {type: string}
+        fill: {type: string}
+        created: {type: string, format: date-time}
+        started: {type: string, format: date-time}
+        finished: {type: string, format: date-time}
+        stage: {type: string, description: 'while running: scan, partition, tiles, merge, write'}
+        percent: {type: number, nullable: true, description: of the stage}
+        eta_s: {type: number, nullable: true, description: seconds left in the stage}
+        error: {type: string, description: when failed, the build's message (it names the file and the place)}
+        dag: {type: string, description: when done, the URL of the DAG}
+        url: {type: string}
+  responses:
+    BadRequest:
+      description: malformed request, unknown parameter, invalid id or path
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    NotFound:
+      description: no such resource
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    Unauthorized:
+      description: a bearer token is needed (header WWW-Authenticate)
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+  parameters:
+    DagId:
+      name: id
+      in: path
+      required: true
+      schema: {type: string, pattern: '^[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}$'}
+paths:
+  /healthz:
+    get:
+      summary: liveness and readiness
+      responses:
+        '200':
+          description: '{"status": "ok"}'
+          content: {application/json: {schema: {type: object}}}
+  /metrics:
+    get:
+      summary: Prometheus text format
+      description: |
+        svodag_http_requests_total{route,status}, svodag_http_response_bytes_total,
+        svodag_builds{state}, svodag_build_duration_seconds (histogram).
+      responses:
+        '200': {description: metrics, content: {text/plain: {schema: {type: string}}}}
+  /v1/dags:
+    get:
+      summary: the DAGs under --root (valid files only)
+      responses:
+        '200':
+          description: the list
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  dags: {type: array, items: {$ref: '#/components/schemas/Dag'}}
+  /v1/dags/{id}:
+    parameters: [{$ref: '#/components/parameters/DagId'}]
+    get:
+      summary: the .svdag file
+      description: |
+        ETag is the header checksum; If-None-Match gives 304. Range takes one
+        or several byte ranges (at most 64): one gives 206 with Content-Range,
+        several give 206 multipart/byteranges; If-Range with another ETag
+        gives the whole file. Last-Modified, Content-Length, Accept-Ranges and
+        Cache-Control (public, no-cache) come with it. A DAG is served only
+        once it has been validated in full; builds rename whole files into
+        place, so a half-written DAG is never served.
+      parameters:
+        - {name: Range, in: header, schema: {type: string, example: 'bytes=0-4095'}}
+        - {name: If-None-Match, in: header, schema: {type: string}}
+        - {name: If-Range, in: header, schema: {type: string}}
+      responses:
+        '200': {description: the file, content: {application/octet-stream: {}}}
+        '206': {description: the ranges asked for, content: {application/octet-stream: {}, multipart/byteranges: {}}}
+        '304': {description: not modified}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '416':
+          description: no range inside the file (Content-Range bytes */SIZE)
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '500':
+          description: the file under the root is not a valid DAG (the message says why)
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    head:
+      summary: the headers of GET, no body
+      responses:
+        '200': {description: headers}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/dags/{id}/meta:
+    parameters: [{$ref: '#/components/parameters/DagId'}]
+    get:
+      summary: header, level table (offset and bytes of each level in the file, XXH3) and metadata
+      responses:
+        '200':
+          description: the description
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  bytes: {type: integer}
+                  checksum: {type: string}
+                  header: {type: object, properties: {depth: {type: integer}, voxels: {type: integer}, origin: {type: array, items: {type: number}}, voxel_size: {type: number}}}
+                  levels:
+                    type: array
+                    items:
+                      type: object
+                      properties:
+                        level: {type: integer}
+                        kind: {type: string, enum: [interior, leaves]}
+                        offset: {type: integer}
+                        bytes: {type: integer}
+                        xxh3: {type: string}
+                  metadata: {type: object}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/dags/{id}/preview.png:
+    parameters: [{$ref: '#/components/parameters/DagId'}]
+    get:
+      summary: a picture of the DAG (primary rays, Lambert, framed to fit), cached per DAG checksum and parameters
+      parameters:
+        - {name: width, in: query, schema: {type: integer, minimum: 1, maximum: 4096, default: 512}}
+        - {name: height, in: query, schema: {type: integer, minimum: 1, maximum: 4096, default: 512}}
+        - {name: azimuth, in: query, schema: {type: number, minimum: -360, maximum: 360, default: 35}}
+        - {name: elevation, in: query, schema: {type: number, minimum: -90, maximum: 90, default: 20}}
+      responses:
+        '200': {description: the picture, content: {image/png: {}}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/NotFound'}
+  /v1/builds:
+    post:
+      summary: start a build
+      description: |
+        Either a JSON body naming a mesh under --inputs
+        ({"input": "scan.ply", "depth": 14, "mode": "conservative", "fill": "surface"}),
+        or the mesh itself as the body (any other Content-Type), streamed to
+        disk and limited by --max-upload, with the parameters in the query
+        string (format is required: ply, obj, stl, off or drc).
+        Unknown parameters are refused.
+      security: [{bearer: []}]
+      parameters:
+        - {name: format, in: query, schema: {type: string, enum: [ply, obj, stl, off, drc]}}
+        - {name: depth, in: query, schema: {type: integer, minimum: 3, maximum: 20, default: 12}}
+        - {name: mode, in: query, schema: {type: string, enum: [conservative, thin, sample, exact], default: conservative}}
+        - {name: fill, in: query, schema: {type: string, enum: [surface, solid], default: surface}}
+      requestBody:
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [input]
+              additionalProperties: false
+              properties:
+                input: {type: string, description: 'a path relative to --inputs; no "..", not absolute, no symlink out of it'}
+                depth: {type: integer, minimum: 3, maximum: 20, default: 12}
+                mode: {type: string, enum: [conservative, thin, sample, exact], default: conservative}
+                fill: {type: string, enum: [surface, solid], default: surface}
+          application/octet-stream: {}
+      responses:
+        '202':
+          description: queued (header Location = url)
+          content:
+            application/json:
+              schema:
+                type: object
+                properties:
+                  id: {type: string}
+                  url: {type: string}
+                  dag: {type: string, description: where the DAG will be once done}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '413':
+          description: the upload (or JSON body, 64 KiB) is too large
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '507':
+          description: the upload could not be stored
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+  /v1/builds/{id}:
+    parameters:
+      - {name: id, in: path, required: true, schema: {type: string}}
+    get:
+      summary: the build's state
+      responses:
+        '200': {description: the build, content: {application/json: {schema: {$ref: '#/components/schemas/Build'}}}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '404': {$ref: '#/components/responses/NotFound'}
+    delete:
+      summary: cancel it (a finished build is left as it is)
+      security: [{bearer: []}]
+      responses:
+        '200': {description: the build after the request, content: {application/json: {schema: {$ref: '#/components/schemas/Build'}}}}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '404': {$ref: '#/components/responses/NotFound'}
