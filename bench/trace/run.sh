@@ -18,10 +18,11 @@ cache=${TRACE_BENCH_CACHE:-/tmp/svodag-trace-bench}
   echo "20° elevation, 30° field of view, 1024×1024, 2 threads, best of 3 frames. OpenVDB traces the same voxels"
   echo "(a BoolGrid, \`tools::VolumeRayIntersector\` then \`math::DDA\` inside each interval); Embree 3 traces the"
   echo "original triangles (\`rtcIntersect1\`, \`rtcOccluded1\`). The SVO encodings are traced only up to depth 14"
-  echo "(at 65536³ the pointer SVO alone takes several GB)."
+  echo "and OpenVDB up to depth 14: both need the voxels decoded, which at 65536³ does not fit in this machine's memory."
   echo
   echo "Goals (issue 6): the DAG at least 3× faster than OpenVDB's intersector and within 2× of Embree on primary rays."
   echo
   "$build/bench/trace_bench" "${scans[@]}" --depths "$depths" --cache "$cache" --pictures "$top/docs/tracing"
+  cat "$top/bench/trace/notes.md"
 } >"$top/docs/tracing.md"
 cat "$top/docs/tracing.md"
