@@ -233,10 +233,12 @@ VoxelBox wholeGrid(int depth) {
   return {{0, 0, 0}, {size, size, size}};
 }
 
+// `keep` holds whatever the tree points into that nobody else owns.
 template <class Tree>
 class TreeTracer final : public Tracer {
  public:
-  TreeTracer(Tree tree, uint64_t bytes) : tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes) {}
+  TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr)
+      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes) {}
   int depth() const override { return tree_.depth(); }
   RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax,
                double coneSlope) const override {
@@ -246,30 +248,17 @@ class TreeTracer final : public Tracer {
   const VoxelBox& bounds() const override { return bounds_; }
 
  private:
+  std::shared_ptr<const void> keep_;
   Tree tree_;
   VoxelBox bounds_;
   uint64_t bytes_;
 };
 
-// Owns the view of a mask-pointer DAG encoding.
-class EncodedDagTracer final : public Tracer {
- public:
-  EncodedDagTracer(std::span<const uint8_t> bytes, int depth)
-      : view_(maskPointerDagView(bytes, depth, alignedLeaves_)), tree_(view_), bounds_(boundsOf(tree_)), bytes_(bytes.size()) {}
-  int depth() const override { return tree_.depth(); }
-  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax,
-               double coneSlope) const override {
-    return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope);
-  }
-  uint64_t bytes() const override { return bytes_; }
-  const VoxelBox& bounds() const override { return bounds_; }
-
- private:
-  std::vector<uint64_t> alignedLeaves_;
-  DagView view_;
-  DagTree tree_;
-  VoxelBox bounds_;
-  uint64_t bytes_;
+// The view of a mask-pointer DAG encoding, and its leaves when they had to
+// be copied to be aligned.
+struct EncodedDag {
+  std::vector<uint64_t> alignedLeaves;
+  DagView view;
 };
 
 uint64_t dagBytes(const DagView& dag) {
@@ -300,8 +289,12 @@ std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uin
       const uint64_t total = bytes.size() + tree.indexBytes();
       return std::make_unique<TreeTracer<BreadthFirstSvoTree>>(std::move(tree), total);
     }
-    case Encoding::MaskPointerDag:
-      return std::make_unique<EncodedDagTracer>(bytes, depth);
+    case Encoding::MaskPointerDag: {
+      auto encoded = std::make_shared<EncodedDag>();
+      encoded->view = maskPointerDagView(bytes, depth, encoded->alignedLeaves);
+      DagTree tree(encoded->view);
+      return std::make_unique<TreeTracer<DagTree>>(tree, bytes.size(), std::move(encoded));
+    }
   }
   throw Error(ErrorKind::Usage, "unknown encoding");
 }

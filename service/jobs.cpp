@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -131,6 +132,18 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   Statement queued(db_, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
   while (queued.step()) queue_.push_back(queued.text(0));
   execute(db_, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  // Uploads that no waiting job will read: cut short by a server that died
+  // while receiving them, or left by one that died before it could delete.
+  std::vector<std::string> keep;
+  for (const std::string& id : queue_)
+    if (auto job = loadLocked(id); job && job->request.uploaded) keep.push_back(job->request.inputPath);
+  for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.uploads")) {
+    const std::string path = std::filesystem::absolute(entry.path()).string();
+    if (std::find(keep.begin(), keep.end(), path) == keep.end()) {
+      std::error_code ignored;
+      std::filesystem::remove(entry.path(), ignored);
+    }
+  }
   durations_.bounds = {1, 10, 60, 600, 3600, 36000};
   durations_.counts.assign(durations_.bounds.size() + 1, 0);
 }
@@ -269,7 +282,9 @@ void JobRunner::run(const std::string& id) {
       return;
     }
     if (exitCode != 0) {
-      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
+      std::error_code ignored;
+      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);  // nothing will resume it
+      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
       setState(id, JobState::Failed, error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
       return;
     }

@@ -30,6 +30,12 @@ echo "ply garbage" >"$inputs/bad.ply"
 "$svodag" build "$mesh" -o "$root/bunny.svdag" --depth 8 2>/dev/null
 "$svodag" build "$mesh" -o "$outside/other.svdag" --depth 7 2>/dev/null
 ln -s "$outside/other.svdag" "$root/evil.svdag"
+# A damaged DAG (one byte flipped in the middle) and an upload left behind by
+# a server that died while receiving it.
+cp "$root/bunny.svdag" "$root/broken.svdag"
+printf '\xff' | dd of="$root/broken.svdag" bs=1 seek=$(( $(stat -c %s "$root/bunny.svdag") / 2 )) conv=notrunc 2>/dev/null
+mkdir -p "$root/.uploads"
+echo "half a mesh" >"$root/.uploads/upload-stale1"
 echo "s3cret-token" >"$work/token"
 
 start_server() {
@@ -84,6 +90,10 @@ expect 200 GET /v1/dags
 grep -q '"id":"bunny"' "$work/body" || fail "the DAG is not listed: $(cat "$work/body")"
 grep -q '"depth":8' "$work/body" || fail "listing lacks the depth"
 grep -q 'evil' "$work/body" && fail "a symlink out of the root is listed"
+grep -q 'broken' "$work/body" && fail "a damaged DAG is listed"
+expect 500 GET /v1/dags/broken
+grep -q 'is not valid' "$work/body" || fail "the damaged DAG's error: $(cat "$work/body")"
+[ ! -e "$root/.uploads/upload-stale1" ] || fail "a stale upload was kept"
 [ "$(header Access-Control-Allow-Origin)" = "*" ] || fail "no CORS header"
 
 # --- the file: ETag, 304, HEAD, ranges ------------------------------------------------

@@ -48,22 +48,6 @@ void setEmbreeFloatMode() {
   _MM_SET_DENORMALS_ZERO_MODE(_MM_DENORMALS_ZERO_ON);
 }
 
-int threadCount(int threads) {
-  return threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-}
-
-// Runs `work` on `threads` threads (this one among them) and returns the
-// wall seconds from the first start to the last finish.
-template <class Work>
-double runTimed(int threads, const Work& work) {
-  const auto start = std::chrono::steady_clock::now();
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
 // One camera ray, as Embree wants it: world space, the whole line ahead.
 RTCRayHit primaryRay(const CameraRays& camera, const WorldTransform& transform, int x, int y) {
   const Vec3 dir = camera.direction(x, y);

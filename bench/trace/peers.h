@@ -2,9 +2,12 @@
 // The references a user would otherwise pick, traced with the same camera
 // rays as the DAG: Embree on the original triangles, OpenVDB's ray
 // intersector on the same voxels. Only bench/trace includes this.
+#include <algorithm>
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <memory>
+#include <thread>
 #include <vector>
 
 #include "core/voxel_set.h"
@@ -13,6 +16,22 @@
 #include "render/render.h"
 
 namespace svodag::bench {
+
+inline int threadCount(int threads) {
+  return threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
+}
+
+// Runs `work` on `threads` threads (this one among them) and returns the
+// wall seconds from the first start to the last finish.
+template <class Work>
+double runTimed(int threads, const Work& work) {
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 struct PeerResult {
   double seconds = 0;  // tracing only (not building the peer's structure)

@@ -40,22 +40,6 @@ void initializeOpenVdb() {
   std::call_once(once, [] { openvdb::initialize(); });
 }
 
-int threadCount(int threads) {
-  return threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-}
-
-// Runs `work` on `threads` threads (this one among them) and returns the
-// wall seconds from the first start to the last finish.
-template <class Work>
-double runTimed(int threads, const Work& work) {
-  const auto start = std::chrono::steady_clock::now();
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
 // The first active voxel along `ray` (index space), or none. `intersector`
 // and `accessor` belong to the calling thread.
 template <class Accessor>
