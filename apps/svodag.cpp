@@ -168,25 +168,51 @@ int main(int argc, char** argv) {
   BuildOptions build;
   build.progress.clear();
   bool force = false;
-  auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
-  buildCmd->add_option("inputs", build.inputs, "meshes (.ply, .obj, .stl, .off, .drc); several build their union")->required();
-  buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
-  auto* depthOpt = buildCmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")->check(CLI::Range(3, 21));
-  buildCmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
-  buildCmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
-  buildCmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
-  buildCmd->add_flag("--skip-bad", build.skipBad, "drop triangles with bad indices or NaN vertices and report how many");
-  buildCmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
-  buildCmd->add_flag("-f,--force", force, "replace the output if it exists, and start over in a work directory made for another build");
   std::string memory;
-  buildCmd->add_option("--memory", memory, "bound on the build's resident memory, e.g. 512M, 4G (default: half of the machine's)");
+  // What build and plan share: the inputs and every parameter of the grid.
+  auto addGridOptions = [&](CLI::App* cmd) {
+    cmd->add_option("inputs", build.inputs, "meshes (.ply, .obj, .stl, .off, .drc); several build their union")->required();
+    auto* depthOpt = cmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")->check(CLI::Range(3, 21));
+    cmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
+    cmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
+    cmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
+    cmd->add_flag("--skip-bad", build.skipBad, "drop triangles with bad indices or NaN vertices and report how many");
+    cmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
+    cmd->add_flag("-f,--force", force, "replace the output if it exists, and start over in a work directory made for another build");
+    cmd->add_option("--memory", memory, "bound on the build's resident memory, e.g. 512M, 4G (default: half of the machine's)");
+    cmd->add_option("--tile-depth", build.tileDepth, "tiles of 2^K voxels per axis (default: from --memory); the output does not depend on it")->check(CLI::Range(3, 21));
+    cmd->add_option("--progress", build.progress, "human, json or none (default: human on a terminal, else none)");
+    cmd->add_flag("--strict", build.strict, "a bad input file fails the build (default: reported and left out)");
+  };
+  auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
+  addGridOptions(buildCmd);
+  buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
   buildCmd->add_option("--work", build.workDir, "work directory: a rerun of an interrupted build continues there (default: OUTPUT.work, removed when done)");
-  buildCmd->add_option("--tile-depth", build.tileDepth, "tiles of 2^K voxels per axis (default: from --memory); the output does not depend on it")->check(CLI::Range(3, 21));
-  buildCmd->add_option("--progress", build.progress, "human, json or none (default: human on a terminal, else none)");
   buildCmd->add_flag("--keep-work", build.keepWork, "keep the bins and tile DAGs in the work directory");
   bool each = false;
   buildCmd->add_flag("--each", each, "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
-  buildCmd->add_flag("--strict", build.strict, "a bad input file fails the build (default: reported and left out)");
+
+  // The same build in steps, for a cluster (docs/cluster.md).
+  auto* planCmd = app.add_subcommand("plan", "scan and partition into a shared work directory, and print the number of tile jobs");
+  addGridOptions(planCmd);
+  planCmd->add_option("--work", build.workDir, "the work directory, on a file system every tile job can reach")->required();
+  ShardOptions shard;
+  std::string shardText;
+  auto* tileCmd = app.add_subcommand("tile", "build the tiles of one shard of a planned work directory: those whose index is I (mod N)");
+  tileCmd->add_option("--work", shard.workDir, "the planned work directory")->required();
+  tileCmd->add_option("--shard", shardText, "I/N: this job's shard, 0 <= I < N")->required();
+  tileCmd->add_option("-t,--threads", shard.threads, "worker threads (default: one per core)");
+  tileCmd->add_option("--memory", memory, "bound on resident memory (default: half of the machine's)");
+  tileCmd->add_option("--progress", shard.progress, "human, json or none (default: none)");
+  MergePlanOptions mergePlan;
+  auto* mergeCmd = app.add_subcommand("merge", "check that every tile of a planned work directory is there, merge them, write the file");
+  mergeCmd->add_option("--work", mergePlan.workDir, "the planned work directory")->required();
+  mergeCmd->add_option("-o,--output", mergePlan.output, "the .svdag file to write")->required();
+  mergeCmd->add_option("-t,--threads", mergePlan.threads, "worker threads (default: one per core)");
+  mergeCmd->add_option("--memory", memory, "bound on resident memory (default: half of the machine's)");
+  mergeCmd->add_option("--progress", mergePlan.progress, "human, json or none (default: none)");
+  mergeCmd->add_flag("-f,--force", force, "replace the output if it exists");
+  mergeCmd->add_flag("--keep-work", mergePlan.keepWork, "keep the bins and tile DAGs in the work directory");
 
   std::string path;
   auto* infoCmd = app.add_subcommand("info", "header, depth and nodes per level of a .svdag file");
@@ -242,6 +268,45 @@ int main(int argc, char** argv) {
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
       return each ? runBuildEach(build) : runBuild(build);
+    }
+    if (*planCmd) {
+      if (!memory.empty()) build.memoryBudget = parseByteSize(memory, "--memory");
+      if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
+      build.force = force;
+      build.planOnly = true;
+      build.workDir = std::filesystem::absolute(build.workDir).string();
+      for (std::string& input : build.inputs) input = std::filesystem::absolute(input).string();  // tile jobs may run elsewhere
+      const BuildReport r = svodag::build(build);
+      std::printf("%llu tile jobs\n", static_cast<unsigned long long>(r.tiles));
+      return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
+    }
+    if (*tileCmd) {
+      const size_t slash = shardText.find('/');
+      try {
+        if (slash == std::string::npos) throw std::invalid_argument("no /");
+        size_t used = 0;
+        shard.shard = std::stoi(shardText.substr(0, slash), &used);
+        if (used != slash) throw std::invalid_argument("I");
+        shard.shards = std::stoi(shardText.substr(slash + 1), &used);
+        if (used != shardText.size() - slash - 1) throw std::invalid_argument("N");
+      } catch (const std::exception&) {
+        throw Error(ErrorKind::Usage, "--shard " + shardText + ": want I/N, e.g. 3/16");
+      }
+      if (!memory.empty()) shard.memoryBudget = parseByteSize(memory, "--memory");
+      const BuildReport r = buildShard(shard);
+      std::fprintf(stderr, "%s: shard %d/%d: %llu tiles built (%llu of the plan's tiles were there already), %llu voxels in this shard's tiles, %.2f s\n", shard.workDir.c_str(),
+                   shard.shard, shard.shards, static_cast<unsigned long long>(r.tilesBuilt),
+                   static_cast<unsigned long long>(r.tilesReused), static_cast<unsigned long long>(r.voxels), r.seconds);
+      return 0;
+    }
+    if (*mergeCmd) {
+      refuseToReplace(mergePlan.output, force);
+      if (!memory.empty()) mergePlan.memoryBudget = parseByteSize(memory, "--memory");
+      const BuildReport r = mergePlanned(mergePlan);
+      std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n", mergePlan.output.c_str(),
+                   static_cast<unsigned long long>(r.tiles), static_cast<unsigned long long>(r.voxels),
+                   static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds);
+      return 0;
     }
     if (*infoCmd) return runInfo(path);
     if (*verifyCmd) return runVerify(path);

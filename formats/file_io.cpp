@@ -6,6 +6,7 @@
 
 #include <signal.h>
 
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -73,14 +74,31 @@ void writeExactlyAt(int fd, const std::string& path, const void* data, size_t by
   }
 }
 
+std::string temporarySuffix() {
+  // The host as well as the process: on a file system shared by a cluster,
+  // a process id says nothing about another machine's writers.
+  char host[256] = {};
+  if (::gethostname(host, sizeof host - 1) != 0 || host[0] == 0) std::strcpy(host, "localhost");
+  std::string name = host;
+  for (char& c : name)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-') c = '_';
+  return ".tmp-" + name + "-" + std::to_string(::getpid());
+}
+
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {
+  const std::string mine = temporarySuffix();
+  const std::string thisHost = mine.substr(5, mine.rfind('-') - 5);
   int removed = 0;
   std::error_code error;
   for (const auto& entry : std::filesystem::directory_iterator(directory.empty() ? "." : directory, error)) {
     const std::string name = entry.path().filename().string();
     const size_t mark = name.rfind(".tmp-");
     if (mark == std::string::npos || name.compare(0, prefix.size(), prefix) != 0) continue;
-    const std::string pid = name.substr(mark + 5);
+    // ".tmp-HOST-PID": only this host's writers can be known to be gone.
+    const std::string tail = name.substr(mark + 5);
+    const size_t dash = tail.rfind('-');
+    if (dash == std::string::npos || tail.substr(0, dash) != thisHost) continue;
+    const std::string pid = tail.substr(dash + 1);
     if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos) continue;
     if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH) continue;  // its writer may still run
     std::error_code ignored;
@@ -97,7 +115,7 @@ constexpr std::string_view kDiskFull = "the disk is full; nothing was replaced";
 }  // namespace
 
 AtomicFileWriter::AtomicFileWriter(std::string path, bool flushToDisk) : path_(std::move(path)), flushToDisk_(flushToDisk) {
-  temporaryPath_ = path_ + ".tmp-" + std::to_string(::getpid());
+  temporaryPath_ = path_ + temporarySuffix();
   fd_ = ::open(temporaryPath_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throwIoError(temporaryPath_, "cannot create", errno, kDiskFull);
 }

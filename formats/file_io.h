@@ -38,6 +38,10 @@ void writeExactlyAt(int fd, const std::string& path, const void* data, size_t by
 // with `prefix` when it is given. Returns how many it removed.
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix = "");
 
+// ".tmp-HOST-PID": what a temporary file's name ends in. Stale ones are
+// those of this host whose process is gone (removeStaleTemporaries).
+std::string temporarySuffix();
+
 class AtomicFileWriter {
  public:
   // Without `flushToDisk` the file is renamed into place unflushed: atomic

@@ -1,5 +1,7 @@
 #include "pipeline/build.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
@@ -11,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <memory>
 #include <optional>
 #include <mutex>
@@ -402,6 +405,15 @@ struct BuildContext {
   TileGrid grid;
   WorldTransform transform;
   std::string sceneName;
+  // The tiles stage: the journals that list finished tiles (a build's own;
+  // a merge's and a shard's: every shard's too), and which tiles to build:
+  // all, those with index = shard (mod shards), or none (a merge).
+  std::vector<const Journal*> tileJournals;
+  int shard = 0, shards = 1;
+  bool buildTiles = true;
+  // A shard or a merge: the plan's journal holds the scan and the
+  // partition, and the bins must be there (shards never partition).
+  const Journal* planJournal = nullptr;
 };
 
 // The last journal entry of a step (a later one supersedes an earlier one);
@@ -416,7 +428,7 @@ const std::vector<std::string>* lastEntry(const Journal& journal, const std::str
 // Stage 2: the triangles into bins, unless the bins are there and match
 // the journal (every extent is checked before a tile trusts it).
 std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::vector<std::string>& goodInputs, BuildReport& report) {
-  if (const auto* e = lastEntry(c.journal, "partition"); e && e->size() >= 5) {
+  if (const auto* e = lastEntry(c.planJournal ? *c.planJournal : c.journal, "partition"); e && e->size() >= 5) {
     std::error_code error;
     if (std::filesystem::file_size(c.work.bins(), error) == journalCount((*e)[3], c.work.journal()) && !error) {
       try {
@@ -431,6 +443,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::v
       }
     }
   }
+  if (c.planJournal) throw Error(ErrorKind::Input, c.work.bins() + ": the plan's bins are missing or damaged (run svodag plan again)");
   checkFreeSpace(c.work.root(), uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
   c.progress.beginStage("partition", report.triangles, "triangles");
   TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
@@ -468,7 +481,8 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   }
   auto binOf = [&](uint64_t tile) { return c.binBy == BinBy::Tile ? tile : c.grid.columnOf(tile); };
   std::map<uint64_t, TileRecord> finished;
-  for (const auto& e : c.journal.entries())
+  for (const Journal* journal : c.tileJournals)
+    for (const auto& e : journal->entries())
     if (e.size() == 7 && e[0] == "tile")
       finished[parseHex64(e[1], c.work.journal())] = {journalCount(e[2], c.work.journal()), journalCount(e[3], c.work.journal()),
                                                     parseHex64(e[4], c.work.journal()), journalCount(e[5], c.work.journal()),
@@ -488,7 +502,27 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
       }
     }
     if (good) ++report.tilesReused;
-    else todo.push_back(tile);
+    else if (c.shards == 1 || tile % uint64_t(c.shards) == uint64_t(c.shard)) todo.push_back(tile);
+  }
+  if (!c.buildTiles && !todo.empty()) {
+    // A merge builds no tile: say which are missing, and whose they are.
+    std::string list;
+    std::sort(todo.begin(), todo.end());
+    for (size_t i = 0; i < todo.size() && i < 20; ++i) list += (i ? ", " : "") + std::to_string(todo[i]);
+    if (todo.size() > 20) list += ", ...";
+    // For each shard count the shards were run with, the shards they belong to.
+    std::set<int> shardCounts;
+    for (const std::string& path : c.work.shardJournals()) shardCounts.insert(std::stoi(path.substr(path.rfind('-') + 1)));
+    std::string owners;
+    for (int n : shardCounts) {
+      std::set<uint64_t> shards;
+      for (uint64_t tile : todo) shards.insert(tile % uint64_t(n));
+      owners += "; in shards";
+      for (uint64_t i : shards) owners += " " + std::to_string(i) + "/" + std::to_string(n);
+    }
+    throw Error(ErrorKind::Usage, c.work.root() + ": " + std::to_string(todo.size()) + " of " + std::to_string(tiles.size()) +
+                                      " tiles are missing or damaged: tiles " + list + owners +
+                                      " (run svodag tile --work " + c.work.root() + " --shard I/N for them)");
   }
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
@@ -532,6 +566,12 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   c.progress.endStage();
   report.candidatePairs = totals.candidatePairs;
   report.exactTests = totals.exactTests;
+  if (c.shards > 1) {
+    // A shard's report: its own tiles.
+    for (uint64_t tile : tiles)
+      if (tile % uint64_t(c.shards) == uint64_t(c.shard) && finished.count(tile)) report.voxels += finished.at(tile).voxels, ++report.tiles;
+    return {};
+  }
 
   std::vector<TileDagFile> tileFiles;
   uint64_t openRays = 0;
@@ -606,7 +646,8 @@ BuildReport build(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
   if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
-  if (options.output.empty()) throw Error(ErrorKind::Usage, "build: no output file");
+  if (options.output.empty() && !options.planOnly) throw Error(ErrorKind::Usage, "build: no output file");
+  if (options.planOnly && options.workDir.empty()) throw Error(ErrorKind::Usage, "plan: give --work (the shared directory the tile jobs use)");
   const VoxelMode mode = parseMode(options.mode);
   const Fill fill = parseFill(options.fill);
   Progress progress(parseProgressFormat(options.progress));
@@ -625,7 +666,7 @@ BuildReport build(const BuildOptions& options) {
   read.temporaryDirectory = work.root();
   // What a killed run was writing when it died.
   const fs::path outputPath(options.output);
-  removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
+  if (!options.planOnly) removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
   for (const char* sub : {"", "/bins", "/tiles", "/levels"}) removeStaleTemporaries(work.root() + sub);
   std::vector<InputFile> inputs;
   for (const std::string& path : options.inputs) inputs.push_back(describeInput(path));
@@ -712,8 +753,20 @@ BuildReport build(const BuildOptions& options) {
   report.memoryBudget = budget;
 
   const BuildContext context{options, mode, fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read, work,
-                             journal, progress, grid, transform, sceneName};
+                             journal, progress, grid, transform, sceneName, {&journal}, 0, 1, true, nullptr};
   const std::unique_ptr<TriangleBins> bins = partitionStage(context, goodInputs, report);
+  if (options.planOnly) {
+    // The jobs: one per tile that holds triangles (solid fill: every tile of
+    // a column that does), listed for the scheduler in plan.json.
+    report.tiles = context.binBy == BinBy::Tile ? bins->bins().size() : bins->bins().size() * uint64_t(grid.tilesPerAxis());
+    writeText(work.root() + "/plan.json", nlohmann::json{{"tile_jobs", report.tiles}, {"depth", depth}, {"tile_depth", tileDepth},
+                                                          {"inputs", goodInputs}}
+                                              .dump(2) + "\n");
+    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.peakResidentBytes = currentMemoryUse().peak;
+    progress.finish(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}.dump());
+    return report;
+  }
   const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report);
   const MergedDag merged = mergeStage(context, tileFiles, report);
   writeStage(context, merged, goodInputs, report);
@@ -732,6 +785,156 @@ BuildReport build(const BuildOptions& options) {
                                  {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}
                       .dump());
   return report;
+}
+
+namespace {
+
+// A planned work directory, opened for a shard or the merge: the build's
+// options come from its manifest, the grid from its scan, and the inputs
+// are not read again (a shard reads only the bins).
+struct PlannedWork {
+  BuildOptions options;
+  std::unique_ptr<WorkDir> work;
+  std::unique_ptr<Journal> journal;                      // the one this step appends to
+  std::vector<std::unique_ptr<Journal>> shardJournals;  // every shard's, read
+  BuildReport report;
+  int depth = 0;
+  TileGrid grid;
+  WorldTransform transform;
+  std::vector<std::string> goodInputs;
+};
+
+PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const std::string& journalPath) {
+  PlannedWork p;
+  p.work = std::make_unique<WorkDir>(workDir, lock);
+  const std::string manifest = readText(p.work->manifest());
+  if (manifest.empty()) throw Error(ErrorKind::Usage, workDir + ": no plan here (run svodag plan first)");
+  const auto m = nlohmann::json::parse(manifest, nullptr, false);
+  if (m.is_discarded() || !m.contains("inputs") || !m.contains("parameters"))
+    throw Error(ErrorKind::Format, p.work->manifest() + ": not a manifest of svodag");
+  BuildOptions& o = p.options;
+  try {
+    for (const auto& f : m["inputs"]) o.inputs.push_back(f.at("path").get<std::string>());
+    const auto& q = m["parameters"];
+    o.depth = q.at("depth").get<int>();
+    o.voxelSize = q.at("voxel_size").get<double>();
+    o.mode = q.at("mode").get<std::string>();
+    o.fill = q.at("fill").get<std::string>();
+    o.skipBad = q.at("skip_bad").get<bool>();
+    o.strict = q.at("strict").get<bool>();
+    o.tileDepth = q.at("tile_depth").get<int>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(ErrorKind::Format, p.work->manifest() + ": " + e.what());
+  }
+  o.workDir = workDir;
+  Journal main(p.work->journal());
+  const auto* scan = lastEntry(main, "scan");
+  if (!scan || scan->size() < 9 || !lastEntry(main, "partition"))
+    throw Error(ErrorKind::Usage, workDir + ": the plan did not finish (run svodag plan again)");
+  Bounds bounds;
+  for (int a = 0; a < 3; ++a) {
+    bounds.min[a] = parseExactDouble((*scan)[3 + a], p.work->journal());
+    bounds.max[a] = parseExactDouble((*scan)[6 + a], p.work->journal());
+  }
+  std::vector<size_t> bad;
+  for (size_t i = 9; i < scan->size(); ++i) bad.push_back(journalCount((*scan)[i], p.work->journal()));
+  for (size_t i = 0; i < o.inputs.size(); ++i)
+    if (std::find(bad.begin(), bad.end(), i) == bad.end()) p.goodInputs.push_back(o.inputs[i]);
+  p.report.triangles = journalCount((*scan)[1], p.work->journal());
+  p.report.skippedTriangles = journalCount((*scan)[2], p.work->journal());
+  const std::string sceneName = o.inputs.size() == 1 ? o.inputs[0] : "the input meshes";
+  p.depth = o.depth;
+  p.transform = sceneGrid(bounds, o, sceneName, p.depth);
+  p.grid = TileGrid{p.depth, o.tileDepth};
+  p.report.depth = p.depth;
+  p.report.tileDepth = o.tileDepth;
+  p.journal = std::make_unique<Journal>(journalPath.empty() ? p.work->journal() : journalPath);
+  for (const std::string& path : p.work->shardJournals())
+    if (path != journalPath) p.shardJournals.push_back(std::make_unique<Journal>(path));
+  return p;
+}
+
+}  // namespace
+
+BuildReport buildShard(const ShardOptions& s) {
+  const auto start = std::chrono::steady_clock::now();
+  if (s.shards < 1 || s.shard < 0 || s.shard >= s.shards)
+    throw Error(ErrorKind::Usage, "--shard " + std::to_string(s.shard) + "/" + std::to_string(s.shards) + ": want I/N with 0 <= I < N");
+  // The same shard twice at once is refused: it would write one journal twice.
+  const std::string journalPath = s.workDir + "/journal.shard-" + std::to_string(s.shard) + "-of-" + std::to_string(s.shards);
+  PlannedWork p = openPlanned(s.workDir, WorkDir::Lock::Shared, journalPath);
+  const int shardLock = ::open((journalPath + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (shardLock < 0 || ::flock(shardLock, LOCK_EX | LOCK_NB) != 0) {
+    if (shardLock >= 0) ::close(shardLock);
+    throw Error(ErrorKind::Usage, journalPath + ": shard " + std::to_string(s.shard) + "/" + std::to_string(s.shards) + " is running already");
+  }
+  struct CloseLock {
+    int fd;
+    ~CloseLock() { ::close(fd); }
+  } closeLock{shardLock};
+  for (const char* sub : {"/bins", "/tiles"}) removeStaleTemporaries(p.work->root() + sub);
+  Progress progress(parseProgressFormat(s.progress));
+  const int threads = s.threads > 0 ? s.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const uint64_t budget = s.memoryBudget > 0 ? s.memoryBudget : defaultMemoryBudget();
+  checkOpenFileLimit(threads);
+  ReadOptions read;
+  read.skipBad = p.options.skipBad;
+  const Fill fill = parseFill(p.options.fill);
+  BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read,
+                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
+                 {p.journal.get()}, s.shard, s.shards, true, nullptr};
+  Journal main(p.work->journal());
+  c.planJournal = &main;
+  c.tileJournals.push_back(&main);
+  for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
+  const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
+  tileStage(c, *bins, p.report);
+  p.report.memoryBudget = budget;
+  p.report.peakResidentBytes = currentMemoryUse().peak;
+  p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  progress.finish(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
+                                 {"tiles_built", p.report.tilesBuilt}, {"voxels", p.report.voxels}}
+                      .dump());
+  return p.report;
+}
+
+BuildReport mergePlanned(const MergePlanOptions& m) {
+  const auto start = std::chrono::steady_clock::now();
+  if (m.output.empty()) throw Error(ErrorKind::Usage, "merge: no output file");
+  PlannedWork p = openPlanned(m.workDir, WorkDir::Lock::Exclusive, "");
+  const fs::path outputPath(m.output);
+  removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
+  // No shard runs now (they share the lock this holds): whatever
+  // temporaries are left, on any host, are stale.
+  for (const char* sub : {"/tiles", "/levels"}) {
+    std::error_code error;
+    for (const auto& entry : fs::directory_iterator(p.work->root() + sub, error))
+      if (entry.path().filename().string().find(".tmp-") != std::string::npos) fs::remove(entry.path(), error);
+  }
+  p.options.output = m.output;
+  Progress progress(parseProgressFormat(m.progress));
+  const int threads = m.threads > 0 ? m.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const uint64_t budget = m.memoryBudget > 0 ? m.memoryBudget : defaultMemoryBudget();
+  checkOpenFileLimit(threads);
+  ReadOptions read;
+  read.skipBad = p.options.skipBad;
+  const Fill fill = parseFill(p.options.fill);
+  BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read,
+                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
+                 {p.journal.get()}, 0, 1, false, p.journal.get()};
+  for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
+  const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
+  const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);
+  const MergedDag merged = mergeStage(c, tileFiles, p.report);
+  writeStage(c, merged, p.goodInputs, p.report);
+  if (!m.keepWork) p.work->removeArtifacts();
+  p.report.memoryBudget = budget;
+  p.report.peakResidentBytes = currentMemoryUse().peak;
+  p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  progress.finish(nlohmann::json{{"output", m.output}, {"voxels", p.report.voxels}, {"dag_nodes", p.report.dagNodes},
+                                 {"file_bytes", p.report.fileBytes}, {"tiles", p.report.tiles}}
+                      .dump());
+  return p.report;
 }
 
 uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName) {

@@ -29,6 +29,29 @@ struct BuildOptions {
   bool force = false;         // start over in a work directory made for another build
   bool strict = false;        // a bad input file fails the build instead of being skipped
   bool keepWork = false;      // keep the bins and tiles after the file is written
+  bool planOnly = false;      // svodag plan: scan and partition, then stop (needs workDir)
+};
+
+// The tiled build in steps, for a cluster's scheduler (docs/cluster.md):
+// build() with planOnly scans and partitions into a shared work directory;
+// buildShard builds every tile whose index = shard (mod shards), and may
+// run on many machines at once (a shard twice at once is refused); then
+// mergePlanned checks that every tile is there and intact, naming the
+// missing ones, merges and writes: the same bytes as build().
+struct ShardOptions {
+  std::string workDir;
+  int shard = 0, shards = 1;
+  int threads = 0;
+  uint64_t memoryBudget = 0;
+  std::string progress = "none";
+};
+struct MergePlanOptions {
+  std::string workDir;
+  std::string output;
+  int threads = 0;
+  uint64_t memoryBudget = 0;
+  std::string progress = "none";
+  bool keepWork = false;
 };
 
 struct BuildReport {
@@ -55,6 +78,8 @@ struct BuildReport {
 
 BuildReport build(const BuildOptions& options);
 BuildReport buildInMemory(const BuildOptions& options);
+BuildReport buildShard(const ShardOptions& options);
+BuildReport mergePlanned(const MergePlanOptions& options);
 
 // Half of the machine's memory, or of the cgroup's limit when lower.
 uint64_t defaultMemoryBudget();

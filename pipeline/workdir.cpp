@@ -1,5 +1,7 @@
 #include "pipeline/workdir.h"
 
+#include <algorithm>
+
 #include <fcntl.h>
 #include <sys/file.h>
 #include <unistd.h>
@@ -19,7 +21,7 @@ namespace svodag {
 
 namespace fs = std::filesystem;
 
-WorkDir::WorkDir(std::string root) : root_(std::move(root)) {
+WorkDir::WorkDir(std::string root, Lock mode) : root_(std::move(root)) {
   for (const char* sub : {"", "/bins", "/tiles", "/levels"}) {
     std::error_code error;
     fs::create_directories(root_ + sub, error);
@@ -28,15 +30,31 @@ WorkDir::WorkDir(std::string root) : root_(std::move(root)) {
   const std::string lock = root_ + "/lock";
   lockFd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (lockFd_ < 0) throwIoError(lock, "cannot create", errno);
-  if (::flock(lockFd_, LOCK_EX | LOCK_NB) != 0) {
+  if (::flock(lockFd_, (mode == Lock::Shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
     ::close(lockFd_);
     lockFd_ = -1;
-    throw Error(ErrorKind::Usage, root_ + ": another build is using this work directory");
+    throw Error(ErrorKind::Usage, root_ + (mode == Lock::Shared ? ": a build, plan or merge is using this work directory"
+                                                              : ": another build is using this work directory"));
   }
 }
 
 WorkDir::~WorkDir() {
   if (lockFd_ >= 0) ::close(lockFd_);  // releases the lock
+}
+
+std::string WorkDir::shardJournal(int shard, int shards) const {
+  return root_ + "/journal.shard-" + std::to_string(shard) + "-of-" + std::to_string(shards);
+}
+
+std::vector<std::string> WorkDir::shardJournals() const {
+  std::vector<std::string> out;
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(root_, error)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("journal.shard-", 0) == 0 && name.find(".tmp-") == std::string::npos) out.push_back(entry.path().string());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
 }
 
 std::string WorkDir::tile(uint64_t index) const { return root_ + "/tiles/" + hex64(index) + ".svdag"; }
@@ -48,6 +66,10 @@ std::string WorkDir::level(int globalLevel) const {
 }
 
 void WorkDir::removeArtifacts() const {
+  for (const std::string& journal : shardJournals()) {
+    std::error_code error;
+    fs::remove(journal, error);  // they name tiles that go now
+  }
   for (const char* sub : {"/bins", "/tiles", "/levels"}) {
     std::error_code error;
     fs::remove_all(root_ + sub, error);

@@ -16,8 +16,11 @@ namespace svodag {
 class WorkDir {
  public:
   // Creates the directory and its folders, and locks it: a second build in
-  // the same directory at the same time is refused (Error Usage).
-  explicit WorkDir(std::string root);
+  // the same directory at the same time is refused (Error Usage). Tile
+  // shards (svodag tile) share the lock with each other; a build, a plan
+  // or a merge holds it alone.
+  enum class Lock { Exclusive, Shared };
+  explicit WorkDir(std::string root, Lock lock = Lock::Exclusive);
   ~WorkDir();
   WorkDir(const WorkDir&) = delete;
   WorkDir& operator=(const WorkDir&) = delete;
@@ -25,6 +28,9 @@ class WorkDir {
   const std::string& root() const { return root_; }
   std::string manifest() const { return root_ + "/manifest.json"; }
   std::string journal() const { return root_ + "/journal"; }
+  // The journal of one tile shard: shards append to their own files.
+  std::string shardJournal(int shard, int shards) const;
+  std::vector<std::string> shardJournals() const;  // every shard journal there is
   std::string bins() const { return root_ + "/bins/triangles.bin"; }
   std::string tile(uint64_t index) const;
   std::string level(int globalLevel) const;

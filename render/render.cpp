@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 
 namespace svodag {
 
@@ -344,7 +345,7 @@ void writeImage(const Image& image, const std::string& path) {
   std::string extension = target.extension().string();
   std::transform(extension.begin(), extension.end(), extension.begin(), [](unsigned char c) { return char(std::tolower(c)); });
   const std::string temporary =
-      (target.parent_path() / ("." + target.stem().string() + ".tmp-" + std::to_string(::getpid()) + target.extension().string())).string();
+      (target.parent_path() / ("." + target.stem().string() + temporarySuffix() + target.extension().string())).string();
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw Error(ErrorKind::Usage, path + ": cannot write images of this kind (" + OIIO::geterror() + ")");
   const size_t pixels = size_t(image.width) * size_t(image.height);
