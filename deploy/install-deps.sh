@@ -12,6 +12,7 @@ packages=(
   libopenimageio-dev openimageio-tools libopencv-core-dev
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
   libmicrohttpd-dev libsqlite3-dev curl  # svodag-serve, and its tests' HTTP client
+  slurm-wlm munge                   # tests/slurm_test.sh: a one-node Slurm cluster for the array build
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
   python3 python3-yaml time                      # time: /usr/bin/time -v for peak memory in bench/
   python3-matplotlib                # plots of the benchmarks in docs/
@@ -31,5 +32,15 @@ echo "install-deps: installing ${missing[*]}"
 sudo_cmd=()
 [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
 export DEBIAN_FRONTEND=noninteractive
+# Packages with daemons (munge, slurm) must not start them: the tests start
+# their own. policy-rc.d tells the maintainer scripts so, for this install only.
+policy=/usr/sbin/policy-rc.d
+made_policy=0
+if [ ! -e "$policy" ]; then
+  printf '#!/bin/sh\nexit 101\n' | "${sudo_cmd[@]}" tee "$policy" >/dev/null
+  "${sudo_cmd[@]}" chmod 755 "$policy"
+  made_policy=1
+fi
 "${sudo_cmd[@]}" apt-get update -q
 "${sudo_cmd[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
+if [ $made_policy -eq 1 ]; then "${sudo_cmd[@]}" rm -f "$policy"; fi
