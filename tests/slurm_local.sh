@@ -19,6 +19,16 @@ fail() {
   tail -n 5 "$base"/log/* "$base"/work*/slurm/logs/* 2>/dev/null >&2 || true
   exit 1
 }
+# The cluster not coming up is this machine's matter (no rights, no
+# network namespace, ...), not svodag's: the caller skips (exit 77).
+start_or_skip() { # start_or_skip SECONDS WHAT COMMAND...
+  local until=$((SECONDS + $1)) what=$2
+  shift 2
+  until "$@" >/dev/null 2>&1; do
+    ((SECONDS < until)) || { echo "${0##*/}: SKIP: the local Slurm did not start ($what)"; tail -n 5 "$base"/log/* >&2 || true; exit 77; }
+    sleep 0.5
+  done
+}
 wait_for() { # wait_for SECONDS WHAT COMMAND...
   local until=$((SECONDS + $1)) what=$2
   shift 2
@@ -36,12 +46,12 @@ if ! munge -n 2>/dev/null | unmunge >/dev/null 2>&1; then
   chmod 0400 /etc/munge/munge.key
   setpriv --reuid=munge --regid=munge --init-groups /usr/sbin/munged -F >"$base/log/munged" 2>&1 &
   pids+=($!)
-  wait_for 20 munged bash -c 'munge -n | unmunge'
+  start_or_skip 20 munged bash -c 'munge -n | unmunge'
 fi
 
 host=$(hostname -s)
 node=$(slurmd -C | head -n1)
-[[ $node == NodeName=* ]] || fail "slurmd -C: $node"
+[[ $node == NodeName=* ]] || { echo "${0##*/}: SKIP: slurmd -C: $node"; exit 77; }
 export SLURM_CONF=$base/slurm.conf
 cat >"$SLURM_CONF" <<CONF
 ClusterName=svodagtest
@@ -68,8 +78,8 @@ PartitionName=svodag Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 CONF
 slurmctld -D -f "$SLURM_CONF" >"$base/log/slurmctld" 2>&1 &
 pids+=($!)
-wait_for 60 "slurmctld up" bash -c 'scontrol ping | grep -q UP'
+start_or_skip 60 "slurmctld up" bash -c 'scontrol ping | grep -q UP'
 slurmd -D -f "$SLURM_CONF" >"$base/log/slurmd" 2>&1 &
 pids+=($!)
-wait_for 90 "node idle" bash -c "[[ \$(sinfo -hN -n $host -o %T) == idle ]]"
+start_or_skip 90 "node idle" bash -c "[[ \$(sinfo -hN -n $host -o %T) == idle ]]"
 
