@@ -802,7 +802,24 @@ struct PlannedWork {
   TileGrid grid;
   WorldTransform transform;
   std::vector<std::string> goodInputs;
+  ReadOptions read;
 };
+
+// The context of a shard or a merge over a planned work directory.
+BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption, uint64_t memoryBudget, int shard, int shards,
+                            bool buildTiles) {
+  const int threads = threadOption > 0 ? threadOption : int(std::max(1u, std::thread::hardware_concurrency()));
+  const uint64_t budget = memoryBudget > 0 ? memoryBudget : defaultMemoryBudget();
+  checkOpenFileLimit(threads);
+  p.read.skipBad = p.options.skipBad;
+  p.report.memoryBudget = budget;
+  const Fill fill = parseFill(p.options.fill);
+  BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, p.read,
+                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
+                 {p.journal.get()}, shard, shards, buildTiles, nullptr};
+  for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
+  return c;
+}
 
 PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const std::string& journalPath) {
   PlannedWork p;
@@ -874,22 +891,12 @@ BuildReport buildShard(const ShardOptions& s) {
   } closeLock{shardLock};
   for (const char* sub : {"/bins", "/tiles"}) removeStaleTemporaries(p.work->root() + sub);
   Progress progress(parseProgressFormat(s.progress));
-  const int threads = s.threads > 0 ? s.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  const uint64_t budget = s.memoryBudget > 0 ? s.memoryBudget : defaultMemoryBudget();
-  checkOpenFileLimit(threads);
-  ReadOptions read;
-  read.skipBad = p.options.skipBad;
-  const Fill fill = parseFill(p.options.fill);
-  BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read,
-                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
-                 {p.journal.get()}, s.shard, s.shards, true, nullptr};
-  Journal main(p.work->journal());
+  BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
+  Journal main(p.work->journal());  // the plan's: scan, partition, and tiles a build made before
   c.planJournal = &main;
   c.tileJournals.push_back(&main);
-  for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
   tileStage(c, *bins, p.report);
-  p.report.memoryBudget = budget;
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   progress.finish(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
@@ -913,22 +920,13 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   }
   p.options.output = m.output;
   Progress progress(parseProgressFormat(m.progress));
-  const int threads = m.threads > 0 ? m.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  const uint64_t budget = m.memoryBudget > 0 ? m.memoryBudget : defaultMemoryBudget();
-  checkOpenFileLimit(threads);
-  ReadOptions read;
-  read.skipBad = p.options.skipBad;
-  const Fill fill = parseFill(p.options.fill);
-  BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, read,
-                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
-                 {p.journal.get()}, 0, 1, false, p.journal.get()};
-  for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
+  BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
+  c.planJournal = p.journal.get();
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
   const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);
   const MergedDag merged = mergeStage(c, tileFiles, p.report);
   writeStage(c, merged, p.goodInputs, p.report);
   if (!m.keepWork) p.work->removeArtifacts();
-  p.report.memoryBudget = budget;
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   progress.finish(nlohmann::json{{"output", m.output}, {"voxels", p.report.voxels}, {"dag_nodes", p.report.dagNodes},
