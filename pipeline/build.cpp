@@ -758,10 +758,21 @@ BuildReport build(const BuildOptions& options) {
   if (options.planOnly) {
     // The jobs: one per tile that holds triangles (solid fill: every tile of
     // a column that does), listed for the scheduler in plan.json.
-    report.tiles = context.binBy == BinBy::Tile ? bins->bins().size() : bins->bins().size() * uint64_t(grid.tilesPerAxis());
+    nlohmann::json jobs = nlohmann::json::array();
+    for (uint64_t bin : bins->bins()) {
+      if (context.binBy == BinBy::Tile) {
+        jobs.push_back({{"tile", bin}, {"triangles", bins->triangles(bin)}});
+        continue;
+      }
+      for (int64_t tz = 0; tz < grid.tilesPerAxis(); ++tz)
+        jobs.push_back({{"tile", grid.tileIndex(int64_t(bin / uint64_t(grid.tilesPerAxis())), int64_t(bin % uint64_t(grid.tilesPerAxis())), tz)},
+                        {"triangles", bins->triangles(bin)}});
+    }
+    report.tiles = jobs.size();
+    // Tile t is built by shard t mod N of `svodag tile --shard I/N`.
     writeText(work.root() + "/plan.json", nlohmann::json{{"tile_jobs", report.tiles}, {"depth", depth}, {"tile_depth", tileDepth},
-                                                          {"inputs", goodInputs}}
-                                              .dump(2) + "\n");
+                                                          {"inputs", goodInputs}, {"tiles", jobs}}
+                                              .dump() + "\n");
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.peakResidentBytes = currentMemoryUse().peak;
     progress.finish(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}.dump());

@@ -16,7 +16,9 @@ for fill in surface solid; do
   "$svodag" build scan.ply -o ref.svdag --depth 10 --tile-depth 7 --fill "$fill" 2>/dev/null
   jobs=$("$svodag" plan scan.ply --work w --depth 10 --tile-depth 7 --fill "$fill" 2>/dev/null)
   [[ "$jobs" =~ ^[0-9]+\ tile\ jobs$ ]] || fail "plan printed '$jobs'"
-  [ -f w/plan.json ] || fail "no plan.json"
+  python3 -c 'import json, sys; p = json.load(open("w/plan.json")); n = int(sys.argv[1])
+assert p["tile_jobs"] == n and len(p["tiles"]) == n and all(t["triangles"] > 0 for t in p["tiles"]), p["tile_jobs"]' "${jobs%% *}" ||
+    fail "plan.json does not list the $jobs"
   # Shards 0 and 2 of 3 at once; shard 1 is left out.
   "$svodag" tile --work w --shard 0/3 2>/dev/null &
   a=$!
