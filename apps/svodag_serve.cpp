@@ -104,6 +104,7 @@ int main(int argc, char** argv) {
     int signal = 0;
     sigwait(&stop, &signal);
     std::fprintf(stderr, "svodag-serve: stopping (signal %d); running builds resume at the next start\n", signal);
+    jobs.stop();  // first: a build must not end "failed" while the server winds down
     return 0;
   } catch (const svodag::Error& e) {
     std::fprintf(stderr, "svodag-serve: %s\n", e.what());

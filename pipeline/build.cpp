@@ -489,6 +489,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
                                                     journalCount(e[6], c.work.journal())};
   std::vector<uint64_t> todo;
   for (uint64_t tile : tiles) {
+    if (c.shards > 1 && tile % uint64_t(c.shards) != uint64_t(c.shard)) continue;  // another shard's: not read here
     const auto it = finished.find(tile);
     bool good = it != finished.end();
     if (good && it->second.voxels > 0) {
@@ -502,7 +503,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
       }
     }
     if (good) ++report.tilesReused;
-    else if (c.shards == 1 || tile % uint64_t(c.shards) == uint64_t(c.shard)) todo.push_back(tile);
+    else todo.push_back(tile);
   }
   if (!c.buildTiles && !todo.empty()) {
     // A merge builds no tile: say which are missing, and whose they are.
@@ -877,8 +878,9 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const st
   p.report.depth = p.depth;
   p.report.tileDepth = o.tileDepth;
   p.journal = std::make_unique<Journal>(journalPath.empty() ? p.work->journal() : journalPath);
+  // Other shards may still be appending to theirs: read them, never cut them.
   for (const std::string& path : p.work->shardJournals())
-    if (path != journalPath) p.shardJournals.push_back(std::make_unique<Journal>(path));
+    if (path != journalPath) p.shardJournals.push_back(std::make_unique<Journal>(path, false));
   return p;
 }
 
@@ -890,7 +892,9 @@ BuildReport buildShard(const ShardOptions& s) {
     throw Error(ErrorKind::Usage, "--shard " + std::to_string(s.shard) + "/" + std::to_string(s.shards) + ": want I/N with 0 <= I < N");
   // The same shard twice at once is refused: it would write one journal twice.
   const std::string journalPath = s.workDir + "/journal.shard-" + std::to_string(s.shard) + "-of-" + std::to_string(s.shards);
-  PlannedWork p = openPlanned(s.workDir, WorkDir::Lock::Shared, journalPath);
+  if (!fs::exists(s.workDir + "/manifest.json")) throw Error(ErrorKind::Usage, s.workDir + ": no plan here (run svodag plan first)");
+  // This shard's lock first: its journal is opened (and repaired) only by
+  // the one process that may append to it.
   const int shardLock = ::open((journalPath + ".lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (shardLock < 0 || ::flock(shardLock, LOCK_EX | LOCK_NB) != 0) {
     if (shardLock >= 0) ::close(shardLock);
@@ -900,10 +904,11 @@ BuildReport buildShard(const ShardOptions& s) {
     int fd;
     ~CloseLock() { ::close(fd); }
   } closeLock{shardLock};
+  PlannedWork p = openPlanned(s.workDir, WorkDir::Lock::Shared, journalPath);
   for (const char* sub : {"/bins", "/tiles"}) removeStaleTemporaries(p.work->root() + sub);
   Progress progress(parseProgressFormat(s.progress));
   BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
-  Journal main(p.work->journal());  // the plan's: scan, partition, and tiles a build made before
+  Journal main(p.work->journal(), false);  // the plan's: scan, partition, and tiles a build made before
   c.planJournal = &main;
   c.tileJournals.push_back(&main);
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);

@@ -51,7 +51,14 @@ std::vector<std::string> WorkDir::shardJournals() const {
   std::error_code error;
   for (const auto& entry : fs::directory_iterator(root_, error)) {
     const std::string name = entry.path().filename().string();
-    if (name.rfind("journal.shard-", 0) == 0 && name.find(".tmp-") == std::string::npos) out.push_back(entry.path().string());
+    if (name.rfind("journal.shard-", 0) != 0 || name.find(".tmp-") != std::string::npos || name.ends_with(".lock")) continue;
+    // journal.shard-I-of-N, and nothing else that starts so
+    const std::string rest = name.substr(14);
+    const size_t of = rest.find("-of-");
+    if (of == std::string::npos || of == 0 || rest.find_first_not_of("0123456789", 0) != of ||
+        rest.size() == of + 4 || rest.find_first_not_of("0123456789", of + 4) != std::string::npos)
+      continue;
+    out.push_back(entry.path().string());
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -105,7 +112,7 @@ std::string lineChecksum(const std::string& text) { return hex64(XXH3_64bits(tex
 
 }  // namespace
 
-Journal::Journal(std::string path) : path_(std::move(path)) {
+Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
   std::ifstream in(path_, std::ios::binary);
   std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   size_t good = 0;  // bytes of whole, checked lines
@@ -121,7 +128,7 @@ Journal::Journal(std::string path) : path_(std::move(path)) {
     entries_.push_back(std::move(fields));
     begin = good = end + 1;
   }
-  if (good != content.size()) {
+  if (good != content.size() && repair) {
     // Cut the torn tail so that appends follow the last good line.
     std::error_code error;
     fs::resize_file(path_, good, error);

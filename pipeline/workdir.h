@@ -51,7 +51,9 @@ class WorkDir {
 // are ignored, and the next append starts over from there.
 class Journal {
  public:
-  explicit Journal(std::string path);
+  // Without `repair` a torn tail is only ignored, not cut: for reading the
+  // journal of another process that may still be appending to it.
+  explicit Journal(std::string path, bool repair = true);
 
   const std::vector<std::vector<std::string>>& entries() const { return entries_; }
   void append(const std::vector<std::string>& fields);  // thread-safe

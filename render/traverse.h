@@ -75,8 +75,10 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
   std::array<bool, 3> moving;
   std::array<int64_t, 3> lo, hi;
   for (int a = 0; a < 3; ++a) {
-    moving[a] = d[a] != 0;
-    if (d[a] < 0) {
+    // A component too small to invert (subnormal) counts as zero: the ray
+    // is parallel to those planes for as far as a double can tell.
+    moving[a] = std::abs(d[a]) >= std::numeric_limits<double>::min();
+    if (moving[a] && d[a] < 0) {
       flip |= 1 << a;
       mo[a] = double(gridSize) - o[a];
       lo[a] = gridSize - bounds.hi[a], hi[a] = gridSize - bounds.lo[a];
@@ -87,6 +89,7 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     if (moving[a]) inv[a] = 1.0 / std::abs(d[a]);
   }
   auto planeTime = [&](int a, int64_t k) { return (double(k) - mo[a]) * inv[a]; };
+  if (!moving[0] && !moving[1] && !moving[2]) return out;  // no direction: no ray
 
   // Enter the box of the set voxels (slabs; a zero component keeps the ray
   // inside or outside its slab for good, and in the plane x = hi it belongs

@@ -140,6 +140,9 @@ std::vector<DagInfo> Catalog::list() {
   std::sort(ids.begin(), ids.end());
   std::vector<DagInfo> out;
   std::lock_guard lock(mutex_);
+  // Files gone from the root: let go of their descriptors (and disk space).
+  for (auto it = cache_.begin(); it != cache_.end();)
+    it = std::binary_search(ids.begin(), ids.end(), it->first) ? std::next(it) : cache_.erase(it);
   for (const std::string& id : ids)
     if (auto info = lookupLocked(id, nullptr)) out.push_back(std::move(*info));
   return out;

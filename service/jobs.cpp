@@ -148,16 +148,23 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   durations_.counts.assign(durations_.bounds.size() + 1, 0);
 }
 
-JobRunner::~JobRunner() {
+void JobRunner::stop() {
   {
     std::lock_guard lock(mutex_);
+    if (stopping_) return;
     stopping_ = true;
-    // The builds stop with the server and resume when it starts again.
+    // The builds stop with the server and resume when it starts again:
+    // their jobs stay "running" (run() sees stopping_ and records nothing).
     for (auto& [id, live] : live_)
       if (live.pid > 0) ::kill(live.pid, SIGKILL);
   }
   wake_.notify_all();
   for (auto& t : workers_) t.join();
+  workers_.clear();
+}
+
+JobRunner::~JobRunner() {
+  stop();
   sqlite3_close(db_);
 }
 
@@ -202,14 +209,16 @@ bool JobRunner::cancel(const std::string& id) {
   std::lock_guard lock(mutex_);
   const auto job = loadLocked(id);
   if (!job) return false;
-  if (job->state == JobState::Queued) {
+  // Taken by a worker but not yet marked running: cancel it as running.
+  const bool taken = live_.count(id) > 0;
+  if (job->state == JobState::Queued && !taken) {
     std::erase(queue_, id);
     Statement update(db_, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
     if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
     std::error_code ignored;
     std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
-  } else if (job->state == JobState::Running) {
+  } else if (job->state == JobState::Running || taken) {
     Live& live = live_[id];
     live.cancelRequested = true;
     if (live.pid > 0) ::kill(live.pid, SIGTERM);
@@ -253,6 +262,17 @@ void JobRunner::work() {
 void JobRunner::run(const std::string& id) {
   std::optional<JobStatus> job = status(id);
   if (!job || job->state != JobState::Queued) return;
+  bool cancelledEarly = false;
+  {
+    std::lock_guard lock(mutex_);
+    cancelledEarly = live_[id].cancelRequested;
+  }
+  if (cancelledEarly) {  // cancelled between the queue and here
+    std::error_code ignored;
+    if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
+    setState(id, JobState::Cancelled, "");
+    return;
+  }
   const std::string output = config_.root + "/" + id + ".svdag";
   const double started = now();
   // A build that finished while the previous server died before it could
@@ -314,12 +334,20 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   if (::pipe2(pipeFds, O_CLOEXEC) != 0) throw Error(ErrorKind::Io, "cannot make a pipe for the build");
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
-  if (pid < 0) throw Error(ErrorKind::Io, "cannot start the build process");
+  if (pid < 0) {
+    ::close(pipeFds[0]);
+    ::close(pipeFds[1]);
+    throw Error(ErrorKind::Io, "cannot start the build process");
+  }
   if (pid == 0) {
     // The child dies with the server, so a restarted server can take its
     // work directory over.
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (::getppid() != parent) ::_exit(127);
+    // A process group of its own: Ctrl-C at the server's terminal, or a
+    // service manager signalling the server's group, must not kill the
+    // build (the server stops it, and it resumes at the next start).
+    ::setpgid(0, 0);
     // The server blocks SIGTERM (it waits for it) and ignores SIGPIPE; both
     // would pass through exec to the build, which must die on SIGTERM.
     sigset_t none;
@@ -348,6 +376,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;
     buffer.append(chunk, size_t(n));
+    if (buffer.size() > (1u << 20) && buffer.find('\n') == std::string::npos) buffer.erase(0, buffer.size() - 4096);  // no newline: keep the tail
     for (size_t newline; (newline = buffer.find('\n')) != std::string::npos;) {
       const std::string line = buffer.substr(0, newline);
       buffer.erase(0, newline + 1);

@@ -60,6 +60,9 @@ class JobRunner {
   ~JobRunner();                             // stops the workers and kills running builds (they resume next time)
 
   void start();
+  // Kills the running builds and joins the workers; their jobs stay
+  // "running" and resume at the next start. Call it before the server goes.
+  void stop();
   std::string submit(const BuildRequest& request);  // the new job's id
   std::optional<JobStatus> status(const std::string& id);
   // False when there is no such job; cancelling a finished job changes nothing.

@@ -176,6 +176,9 @@ size_t unescape(void*, struct MHD_Connection*, char* s) {
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
 
+// Error texts can quote bytes of a mesh: never let them break the JSON.
+std::string dumpJson(const Json& j) { return j.dump(-1, ' ', false, Json::error_handler_t::replace); }
+
 bool constantTimeEqual(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
   unsigned char diff = 0;
@@ -224,7 +227,7 @@ struct Server::State {
   }
 
   MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body) {
-    return sendText(c, req, status, body.dump() + "\n", "application/json");
+    return sendText(c, req, status, dumpJson(body) + "\n", "application/json");
   }
 
   MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message) {
@@ -250,7 +253,7 @@ struct Server::State {
     auto notAllowed = [&](const char* allow) {
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       MHD_add_response_header(r, "Allow", allow);
-      const std::string body = Json{{"error", "method " + method + " is not allowed here"}, {"status", 405}}.dump() + "\n";
+      const std::string body = Json{{"error", "method " + method + " is not allowed here"}, {"status", 405}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
       MHD_destroy_response(r);
       MHD_Response* withBody = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
       MHD_add_response_header(withBody, "Allow", allow);
@@ -352,13 +355,16 @@ struct Server::State {
   }
 
   bool authorized(MHD_Connection* c) const {
-    if (config.token.empty()) return true;
+    // Without a token a browser page on any origin could start builds
+    // (a POST of text/plain needs no preflight): refuse writes that a
+    // browser sent, i.e. that carry an Origin header.
+    if (config.token.empty()) return MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin") == nullptr;
     const char* header = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
     return header && constantTimeEqual(header, "Bearer " + config.token);
   }
 
   MHD_Result unauthorized(MHD_Connection* c, Request& req) {
-    const std::string body = Json{{"error", "a bearer token is needed to build"}, {"status", 401}}.dump() + "\n";
+    const std::string body = Json{{"error", config.token.empty() ? "builds from a browser need the server to run with --token-file" : "a bearer token is needed to build"}, {"status", 401}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
     MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
     MHD_add_response_header(r, "WWW-Authenticate", "Bearer");
     MHD_add_response_header(r, "Content-Type", "application/json");
@@ -401,7 +407,7 @@ struct Server::State {
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
       const std::string body =
-          Json{{"error", ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why}, {"status", status}}.dump() + "\n";
+          Json{{"error", ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why}, {"status", status}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
       MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
       MHD_add_response_header(r, "Content-Type", "application/json");
       const std::string contentRange = "bytes */" + std::to_string(dag.bytes);
@@ -496,8 +502,16 @@ struct Server::State {
     std::snprintf(name, sizeof name, "%s-%dx%d-%g-%g.png", dag.checksum.c_str(), width, height, azimuth, elevation);
     const std::string dir = config.root + "/.svodag-serve/previews";
     const std::string path = dir + "/" + name;
-    {
-      std::lock_guard lock(previewMutex);
+    if (!std::filesystem::exists(path)) {
+      // One render at a time, and never on every HTTP thread: a second one
+      // is told to come back.
+      std::unique_lock lock(previewMutex, std::try_to_lock);
+      if (!lock.owns_lock()) {
+        MHD_Response* busy = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
+        MHD_add_response_header(busy, "Retry-After", "1");
+        MHD_destroy_response(busy);
+        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "another preview is being rendered; try again in a second");
+      }
       if (!std::filesystem::exists(path)) {
         try {
           std::filesystem::create_directories(dir);
@@ -622,7 +636,7 @@ struct Server::State {
     }
     const std::string id = jobs.submit(build);
     const std::string location = "/v1/builds/" + id;
-    const std::string body = Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}.dump() + "\n";
+    const std::string body = Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
     MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
     MHD_add_response_header(r, "Content-Type", "application/json");
     MHD_add_response_header(r, "Location", location.c_str());
@@ -709,7 +723,7 @@ struct Server::State {
         if (req->upload) {
           const std::string dir = self->config.root + "/.uploads";
           std::string path = dir + "/upload-XXXXXX";
-          const int fd = ::mkstemp(path.data());
+          const int fd = ::mkostemp(path.data(), O_CLOEXEC);  // not inherited by the builds
           if (fd < 0) return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
           req->uploadFd = fd;
           req->uploadPath = path;

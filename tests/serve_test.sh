@@ -38,8 +38,11 @@ mkdir -p "$root/.uploads"
 echo "half a mesh" >"$root/.uploads/upload-stale1"
 echo "s3cret-token" >"$work/token"
 
-start_server() {
-  "$serve" --root "$root" --inputs "$inputs" --port 0 --token-file "$work/token" --max-upload 2M --timeout 2 \
+start_server() { # NO_TOKEN=1: without --token-file
+  local token=(--token-file "$work/token")
+  [ "${NO_TOKEN:-}" = 1 ] && token=()
+  # A process group of its own, as a service manager or a terminal gives it.
+  setsid "$serve" --root "$root" --inputs "$inputs" --port 0 "${token[@]}" --max-upload 2M --timeout 2 \
     --build-threads 1 "$@" >"$work/serve.out" 2>"$work/serve.err" &
   pid=$!
   for _ in $(seq 100); do
@@ -292,6 +295,29 @@ grep -q 'svodag_http_requests_total{route="/v1/dags/{id}",status="200"}' "$work/
 grep -q 'svodag_builds{state="done"}' "$work/body" && grep -q 'svodag_build_duration_seconds_count' "$work/body" || fail "metrics: builds"
 grep -q 'svodag_http_response_bytes_total' "$work/body" || fail "metrics: bytes"
 
+# SIGTERM to the server's process group while a build runs (what Ctrl-C or
+# a service manager does): the server stops, the build stays "running" (not
+# failed), and the next start finishes it with the same bytes.
+cp "$work/reference13.svdag" "$work/keep13.svdag"
+term=$(submit '{"input": "scan.ply", "depth": 13}')
+for _ in $(seq 400); do
+  grep -q '"stage":"tiles"' <(curl -s "$base/v1/builds/$term") && break
+  sleep 0.05
+done
+kill -TERM -- "-$pid"
+wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
+pid=
+NO_TOKEN=1 start_server
+expect 200 GET "/v1/builds/$term"
+grep -q '"state":"failed"' "$work/body" && fail "a build was marked failed by the server's stop: $(cat "$work/body")"
+wait_for "$term" done
+expect 200 GET "/v1/dags/$term"
+cmp -s "$work/body" "$work/keep13.svdag" || fail "the build resumed after SIGTERM differs"
+
+# Without a token, a write from a browser (it sends Origin) is refused; a
+# tool's is not.
+expect 401 POST /v1/builds -H "Origin: https://evil.example" -H "Content-Type: text/plain" --data-binary "@$mesh"
+expect 202 POST /v1/builds -H "Content-Type: application/json" -d '{"input": "scan.ply", "depth": 6}'
 kill -TERM "$pid"
 wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
 pid=
