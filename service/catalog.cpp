@@ -114,6 +114,13 @@ std::optional<DagInfo> Catalog::lookupLocked(const std::string& id, std::string*
       cached.inode = uint64_t(opened.st_ino), cached.bytes = uint64_t(opened.st_size);
       cached.mtimeNs = int64_t(opened.st_mtim.tv_sec) * 1000000000 + opened.st_mtim.tv_nsec;
     } catch (const Error& e) {
+      if (e.kind() != ErrorKind::Format) {
+        // Out of descriptors, a failed mapping: not the file's fault. Not
+        // remembered: the next request tries again.
+        cache_.erase(id);
+        if (error) *error = e.what();
+        return std::nullopt;
+      }
       cached.error = e.what();
     }
   }

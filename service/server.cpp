@@ -143,7 +143,19 @@ std::optional<std::vector<ByteRange>> parseRanges(const std::string& header, uin
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
-  return out;
+  // Overlapping or touching ranges are sent once (RFC 9110 allows it): a
+  // request cannot ask for more bytes than the file has.
+  std::vector<ByteRange> sorted = out;
+  std::sort(sorted.begin(), sorted.end(), [](const ByteRange& a, const ByteRange& b) { return a.first < b.first; });
+  bool overlap = false;
+  for (size_t i = 1; i < sorted.size(); ++i) overlap = overlap || sorted[i].first <= sorted[i - 1].last + 1;
+  if (!overlap) return out;
+  std::vector<ByteRange> merged;
+  for (const ByteRange& r : sorted) {
+    if (!merged.empty() && r.first <= merged.back().last + 1) merged.back().last = std::max(merged.back().last, r.last);
+    else merged.push_back(r);
+  }
+  return merged;
 }
 
 bool etagMatches(const char* header, const std::string& etag) {
@@ -394,6 +406,8 @@ struct Server::State {
     const char* range = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Range");
     const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
     if (range && ifRange && std::string(ifRange) != etag) range = nullptr;  // changed since: the whole file
+    if (range && std::string(range).find('=') != std::string::npos && std::string(range).rfind("bytes=", 0) != 0)
+      range = nullptr;  // a range unit this server does not know: ignored (RFC 9110), the whole file
     if (!range) {
       const int fd = ownDescriptor();
       if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
@@ -720,6 +734,14 @@ struct Server::State {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
+        // A declared length over the limit is refused before a byte is read.
+        if (const char* length = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length")) {
+          const uint64_t limit = req->upload ? self->config.maxUploadBytes : 65536;
+          char* end = nullptr;
+          const unsigned long long n = std::strtoull(length, &end, 10);
+          if (end && *end == 0 && n > limit)
+            return self->sendError(c, *req, MHD_HTTP_CONTENT_TOO_LARGE, "the body is larger than " + std::to_string(limit) + " bytes");
+        }
         if (req->upload) {
           const std::string dir = self->config.root + "/.uploads";
           std::string path = dir + "/upload-XXXXXX";

@@ -125,6 +125,10 @@ cmp -s "$work/body" <(tail -c 5 "$root/bunny.svdag") || fail "open range"
 expect 206 GET /v1/dags/bunny -H "Range: bytes=0-3, 100-103"
 header Content-Type | grep -q "multipart/byteranges; boundary=" || fail "multipart type"
 grep -aq "Content-Range: bytes 0-3/$size" "$work/body" && grep -aq "Content-Range: bytes 100-103/$size" "$work/body" || fail "multipart parts"
+# Overlapping ranges are sent once; an unknown unit is ignored.
+expect 206 GET /v1/dags/bunny -H "Range: bytes=0-99, 50-149, 0-"
+[ "$(header Content-Range)" = "bytes 0-$((size - 1))/$size" ] || fail "overlapping ranges were not merged: $(header Content-Range)"
+expect 200 GET /v1/dags/bunny -H "Range: items=0-3"
 expect 416 GET /v1/dags/bunny -H "Range: bytes=$size-"
 [ "$(header Content-Range)" = "bytes */$size" ] || fail "416 Content-Range"
 json_error
