@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "pipeline/build.h"  // parseByteSize: the sizes svodag build takes
 #include "service/catalog.h"
 #include "service/jobs.h"
 #include "service/server.h"
@@ -72,15 +73,7 @@ int main(int argc, char** argv) {
       if (error || !std::filesystem::is_directory(server.inputs)) throw svodag::Error(svodag::ErrorKind::Usage, "--inputs: not a directory");
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
-    {
-      // The build's own size parser would pull the pipeline in; sizes here are K, M, G.
-      const char unit = maxUpload.empty() ? 0 : maxUpload.back();
-      const uint64_t scale = unit == 'K' ? 1ull << 10 : unit == 'M' ? 1ull << 20 : unit == 'G' ? 1ull << 30 : 1;
-      const std::string digits = scale == 1 ? maxUpload : maxUpload.substr(0, maxUpload.size() - 1);
-      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos)
-        throw svodag::Error(svodag::ErrorKind::Usage, "--max-upload: expected a size like 500M or 2G");
-      server.maxUploadBytes = std::stoull(digits) * scale;
-    }
+    server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
     runner.root = server.root;
     if (runner.svodagBinary.empty()) runner.svodagBinary = siblingSvodag();
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "core/error.h"
+#include "formats/vdb_bricks.h"
 
 namespace svodag {
 
@@ -31,18 +32,7 @@ openvdb::MaskGrid::Ptr makeMaskGrid(const VoxelSet& voxels, const WorldTransform
   grid->setTransform(xform);
   grid->setGridClass(openvdb::GRID_UNKNOWN);
   grid->insertMeta("svodag_depth", openvdb::Int32Metadata(voxels.depth));
-  // A 4^3 brick lies inside one 8^3 leaf node: set its bits there directly.
-  auto accessor = grid->getAccessor();
-  for (const Brick& b : voxels.bricks) {
-    const VoxelCoord base = mortonDecode(b.key);
-    const openvdb::Coord origin(int(base.x) * 4, int(base.y) * 4, int(base.z) * 4);
-    auto* leaf = accessor.touchLeaf(origin);
-    for (uint64_t m = b.mask; m; m &= m - 1) {
-      const VoxelCoord local = mortonDecode(static_cast<uint64_t>(std::countr_zero(m)));
-      const openvdb::Coord c = origin.offsetBy(int(local.x), int(local.y), int(local.z));
-      leaf->setValueOn(openvdb::MaskGrid::TreeType::LeafNodeType::coordToOffset(c));
-    }
-  }
+  activateVoxels(*grid, voxels);
   return grid;
 }
 

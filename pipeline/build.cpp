@@ -807,8 +807,9 @@ namespace {
 struct PlannedWork {
   BuildOptions options;
   std::unique_ptr<WorkDir> work;
-  std::unique_ptr<Journal> journal;                      // the one this step appends to
-  std::vector<std::unique_ptr<Journal>> shardJournals;  // every shard's, read
+  std::unique_ptr<Journal> plan;                        // scan, partition; a merge appends here
+  std::unique_ptr<Journal> shard;                       // a shard's own, which it appends to
+  std::vector<std::unique_ptr<Journal>> shardJournals;  // every other shard's, read
   BuildReport report;
   int depth = 0;
   TileGrid grid;
@@ -827,8 +828,9 @@ BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption
   p.report.memoryBudget = budget;
   const Fill fill = parseFill(p.options.fill);
   BuildContext c{p.options, parseMode(p.options.mode), fill, fill == Fill::Solid ? BinBy::Column : BinBy::Tile, threads, budget, p.read,
-                 *p.work, *p.journal, progress, p.grid, p.transform, p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes",
-                 {p.journal.get()}, shard, shards, buildTiles, nullptr};
+                 *p.work, p.shard ? *p.shard : *p.plan, progress, p.grid, p.transform,
+                 p.goodInputs.size() == 1 ? p.goodInputs[0] : "the input meshes", {p.plan.get()}, shard, shards, buildTiles, p.plan.get()};
+  if (p.shard) c.tileJournals.push_back(p.shard.get());
   for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
   return c;
 }
@@ -856,9 +858,10 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const st
     throw Error(ErrorKind::Format, p.work->manifest() + ": " + e.what());
   }
   o.workDir = workDir;
-  Journal main(p.work->journal());
-  const auto* scan = lastEntry(main, "scan");
-  if (!scan || scan->size() < 9 || !lastEntry(main, "partition"))
+  // Only a step that holds the lock alone may cut the plan's torn tail.
+  p.plan = std::make_unique<Journal>(p.work->journal(), lock == WorkDir::Lock::Exclusive);
+  const auto* scan = lastEntry(*p.plan, "scan");
+  if (!scan || scan->size() < 9 || !lastEntry(*p.plan, "partition"))
     throw Error(ErrorKind::Usage, workDir + ": the plan did not finish (run svodag plan again)");
   Bounds bounds;
   for (int a = 0; a < 3; ++a) {
@@ -877,7 +880,7 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const st
   p.grid = TileGrid{p.depth, o.tileDepth};
   p.report.depth = p.depth;
   p.report.tileDepth = o.tileDepth;
-  p.journal = std::make_unique<Journal>(journalPath.empty() ? p.work->journal() : journalPath);
+  if (!journalPath.empty()) p.shard = std::make_unique<Journal>(journalPath);
   // Other shards may still be appending to theirs: read them, never cut them.
   for (const std::string& path : p.work->shardJournals())
     if (path != journalPath) p.shardJournals.push_back(std::make_unique<Journal>(path, false));
@@ -907,10 +910,7 @@ BuildReport buildShard(const ShardOptions& s) {
   PlannedWork p = openPlanned(s.workDir, WorkDir::Lock::Shared, journalPath);
   for (const char* sub : {"/bins", "/tiles"}) removeStaleTemporaries(p.work->root() + sub);
   Progress progress(parseProgressFormat(s.progress));
-  BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
-  Journal main(p.work->journal(), false);  // the plan's: scan, partition, and tiles a build made before
-  c.planJournal = &main;
-  c.tileJournals.push_back(&main);
+  const BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
   tileStage(c, *bins, p.report);
   p.report.peakResidentBytes = currentMemoryUse().peak;
@@ -936,8 +936,7 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   }
   p.options.output = m.output;
   Progress progress(parseProgressFormat(m.progress));
-  BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
-  c.planJournal = p.journal.get();
+  const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
   const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);
   const MergedDag merged = mergeStage(c, tileFiles, p.report);

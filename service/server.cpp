@@ -31,24 +31,17 @@ namespace {
 
 using Json = nlohmann::json;
 
-std::string httpDate(int64_t unixSeconds) {
+// Unix seconds as UTC text in a strftime format.
+std::string utc(double unixSeconds, const char* format) {
   const time_t t = time_t(unixSeconds);
   struct tm tm;
   gmtime_r(&t, &tm);
   char text[64];
-  std::strftime(text, sizeof text, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+  std::strftime(text, sizeof text, format, &tm);
   return text;
 }
-
-std::string isoDate(double unixSeconds) {
-  if (unixSeconds <= 0) return "";
-  const time_t t = time_t(unixSeconds);
-  struct tm tm;
-  gmtime_r(&t, &tm);
-  char text[64];
-  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return text;
-}
+std::string httpDate(int64_t unixSeconds) { return utc(double(unixSeconds), "%a, %d %b %Y %H:%M:%S GMT"); }
+std::string isoDate(double unixSeconds) { return unixSeconds <= 0 ? "" : utc(unixSeconds, "%Y-%m-%dT%H:%M:%SZ"); }
 
 // What a request needs between the calls libmicrohttpd makes for it.
 struct Request {
@@ -231,19 +224,22 @@ struct Server::State {
     return result;
   }
 
-  MHD_Result sendText(MHD_Connection* c, Request& req, unsigned status, const std::string& body, const char* type) {
+  using Headers = std::initializer_list<std::pair<const char*, std::string>>;
+
+  MHD_Result sendText(MHD_Connection* c, Request& req, unsigned status, const std::string& body, const char* type, Headers headers = {}) {
     MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
     MHD_add_response_header(r, "Content-Type", type);
     MHD_add_response_header(r, "Cache-Control", "no-store");
+    for (const auto& [name, value] : headers) MHD_add_response_header(r, name, value.c_str());
     return send(c, req, status, r, body.size());
   }
 
-  MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body) {
-    return sendText(c, req, status, dumpJson(body) + "\n", "application/json");
+  MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body, Headers headers = {}) {
+    return sendText(c, req, status, dumpJson(body) + "\n", "application/json", headers);
   }
 
-  MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message) {
-    return sendJson(c, req, status, Json{{"error", message}, {"status", status}});
+  MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message, Headers headers = {}) {
+    return sendJson(c, req, status, Json{{"error", message}, {"status", status}}, headers);
   }
 
   // --- routes ------------------------------------------------------------------
@@ -263,14 +259,7 @@ struct Server::State {
       return false;
     };
     auto notAllowed = [&](const char* allow) {
-      MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
-      MHD_add_response_header(r, "Allow", allow);
-      const std::string body = Json{{"error", "method " + method + " is not allowed here"}, {"status", 405}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
-      MHD_destroy_response(r);
-      MHD_Response* withBody = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
-      MHD_add_response_header(withBody, "Allow", allow);
-      MHD_add_response_header(withBody, "Content-Type", "application/json");
-      return send(c, req, MHD_HTTP_METHOD_NOT_ALLOWED, withBody, body.size());
+      return sendError(c, req, MHD_HTTP_METHOD_NOT_ALLOWED, "method " + method + " is not allowed here", {{"Allow", allow}});
     };
     if (url == "/healthz") {
       req.route = "/healthz";
@@ -376,11 +365,9 @@ struct Server::State {
   }
 
   MHD_Result unauthorized(MHD_Connection* c, Request& req) {
-    const std::string body = Json{{"error", config.token.empty() ? "builds from a browser need the server to run with --token-file" : "a bearer token is needed to build"}, {"status", 401}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
-    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
-    MHD_add_response_header(r, "WWW-Authenticate", "Bearer");
-    MHD_add_response_header(r, "Content-Type", "application/json");
-    return send(c, req, MHD_HTTP_UNAUTHORIZED, r, body.size());
+    return sendError(c, req, MHD_HTTP_UNAUTHORIZED,
+                     config.token.empty() ? "builds from a browser need the server to run with --token-file" : "a bearer token is needed to build",
+                     {{"WWW-Authenticate", "Bearer"}});
   }
 
   // --- the DAG file --------------------------------------------------------------
@@ -420,13 +407,8 @@ struct Server::State {
     const auto ranges = parseRanges(range, dag.bytes, why);
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
-      const std::string body =
-          Json{{"error", ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why}, {"status", status}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
-      MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
-      MHD_add_response_header(r, "Content-Type", "application/json");
-      const std::string contentRange = "bytes */" + std::to_string(dag.bytes);
-      MHD_add_response_header(r, "Content-Range", contentRange.c_str());
-      return send(c, req, status, r, body.size());
+      return sendError(c, req, status, ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
+                       {{"Content-Range", "bytes */" + std::to_string(dag.bytes)}});
     }
     if (ranges->size() == 1) {
       const ByteRange& b = ranges->front();
@@ -521,10 +503,8 @@ struct Server::State {
       // is told to come back.
       std::unique_lock lock(previewMutex, std::try_to_lock);
       if (!lock.owns_lock()) {
-        MHD_Response* busy = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
-        MHD_add_response_header(busy, "Retry-After", "1");
-        MHD_destroy_response(busy);
-        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "another preview is being rendered; try again in a second");
+        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "another preview is being rendered; try again in a second",
+                         {{"Retry-After", "1"}});
       }
       if (!std::filesystem::exists(path)) {
         try {
@@ -650,11 +630,7 @@ struct Server::State {
     }
     const std::string id = jobs.submit(build);
     const std::string location = "/v1/builds/" + id;
-    const std::string body = Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
-    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
-    MHD_add_response_header(r, "Content-Type", "application/json");
-    MHD_add_response_header(r, "Location", location.c_str());
-    return send(c, req, MHD_HTTP_ACCEPTED, r, body.size());
+    return sendJson(c, req, MHD_HTTP_ACCEPTED, Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}, {{"Location", location}});
   }
 
   // Called for each piece of a POST body; false: stop reading it.

@@ -26,6 +26,7 @@
 
 #include "bench/trace/peers.h"
 #include "core/error.h"
+#include "formats/vdb_bricks.h"
 
 namespace svodag::bench {
 
@@ -72,19 +73,7 @@ VdbPeer::VdbPeer(const VoxelSet& voxels) : state_(std::make_unique<State>()) {
   // (and bounding box): what a user of OpenVDB pays before the first ray.
   const auto start = std::chrono::steady_clock::now();
   s.grid = Grid::create(false);  // identity transform: index space is our voxel space
-  // A 4^3 brick lies inside one 8^3 leaf node: set its bits there directly
-  // (as formats/vdb.cpp does for its mask grid).
-  auto accessor = s.grid->getAccessor();
-  for (const Brick& b : voxels.bricks) {
-    const VoxelCoord base = mortonDecode(b.key);
-    const openvdb::Coord origin(int(base.x) * 4, int(base.y) * 4, int(base.z) * 4);
-    auto* leaf = accessor.touchLeaf(origin);
-    for (uint64_t m = b.mask; m; m &= m - 1) {
-      const VoxelCoord local = mortonDecode(static_cast<uint64_t>(std::countr_zero(m)));
-      const openvdb::Coord c = origin.offsetBy(int(local.x), int(local.y), int(local.z));
-      leaf->setValueOn(Grid::TreeType::LeafNodeType::coordToOffset(c), true);
-    }
-  }
+  activateVoxels(*s.grid, voxels);  // active = set; the values stay false, the intersector reads the topology
   if (!s.grid->empty()) {
     try {
       s.intersector = std::make_unique<Intersector>(*s.grid);
