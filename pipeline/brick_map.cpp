@@ -3,27 +3,118 @@
 #include <algorithm>
 #include <bit>
 
+#include "pipeline/parallel.h"
+
 namespace svodag {
 
-void radixSortBricks(std::vector<Brick>& bricks, std::vector<Brick>& scratch) {
-  uint64_t largest = 0;
-  for (const Brick& b : bricks) largest = std::max(largest, b.key);
-  constexpr int kBits = 11;
-  const int passes = (std::bit_width(largest) + kBits - 1) / kBits;
+void radixSortBricks(std::vector<Brick>& bricks, int bits, std::vector<Brick>& scratch) {
+  if (bricks.size() < 64) {  // a pass's counters would cost more than sorting
+    std::sort(bricks.begin(), bricks.end(), [](const Brick& a, const Brick& b) { return a.key < b.key; });
+    return;
+  }
+  constexpr int kMaxPassBits = 11;
+  const int passes = (bits + kMaxPassBits - 1) / kMaxPassBits;
+  if (passes == 0) return;
+  const int passBits = (bits + passes - 1) / passes;
+  const uint64_t digitMask = (uint64_t{1} << passBits) - 1;
   scratch.resize(bricks.size());
+  std::vector<size_t> start(size_t{1} << passBits);
   for (int pass = 0; pass < passes; ++pass) {
-    const int shift = pass * kBits;
-    std::vector<size_t> start(size_t{1} << kBits, 0);
-    for (const Brick& b : bricks) ++start[(b.key >> shift) & ((1u << kBits) - 1)];
+    const int shift = pass * passBits;
+    std::fill(start.begin(), start.end(), 0);
+    for (const Brick& b : bricks) ++start[(b.key >> shift) & digitMask];
     size_t sum = 0;
     for (size_t& s : start) {
       const size_t count = s;
       s = sum;
       sum += count;
     }
-    for (const Brick& b : bricks) scratch[start[(b.key >> shift) & ((1u << kBits) - 1)]++] = b;
+    for (const Brick& b : bricks) scratch[start[(b.key >> shift) & digitMask]++] = b;
     bricks.swap(scratch);
   }
+}
+
+BrickMap::BrickMap(int depth) : depth_(depth) {
+  cache_.fill(Brick{kEmpty, 0});
+  const int keyBits = 3 * std::clamp(depth - 2, 0, kMaxDepth - 2);
+  const int bucketBits = std::min(kMaxBucketBits, keyBits);
+  bucketShift_ = keyBits - bucketBits;
+  buckets_.resize(size_t{1} << bucketBits);
+}
+
+void BrickMap::evict(const Brick& brick) {
+  buckets_[brick.key >> bucketShift_].push_back(brick);
+  if (++logged_ >= nextCompaction_) {
+    compact();
+    nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
+  }
+}
+
+void BrickMap::flushCache() {
+  for (Brick& line : cache_)
+    if (line.key != kEmpty) buckets_[line.key >> bucketShift_].push_back(line), ++logged_, line = {kEmpty, 0};
+}
+
+void BrickMap::compact() {
+  std::vector<Brick> scratch;
+  logged_ = 0;
+  for (std::vector<Brick>& bucket : buckets_) {
+    radixSortBricks(bucket, bucketShift_, scratch);
+    mergeEqualNeighbours(bucket);
+    logged_ += bucket.size();
+  }
+}
+
+std::vector<Brick> BrickMap::takeSorted() { return takeSortedUnion({this}, 1); }
+
+std::vector<Brick> BrickMap::takeSortedUnion(std::vector<BrickMap*> maps, int threads) {
+  if (maps.empty()) return {};
+  const size_t bucketCount = maps.front()->buckets_.size();
+  size_t total = 0;
+  for (BrickMap* map : maps) {
+    map->flushCache();
+    total += map->logged_;
+  }
+  // Each thread takes a run of buckets holding about an equal share of the
+  // bricks, merges each bucket across the maps and sorts it; the runs, in
+  // thread order, are the sorted union.
+  threads = std::max(1, threads);
+  std::vector<size_t> runStart(size_t(threads) + 1, bucketCount);
+  runStart[0] = 0;
+  size_t seen = 0;
+  int run = 1;
+  for (size_t b = 0; b < bucketCount && run < threads; ++b) {
+    for (BrickMap* map : maps) seen += map->buckets_[b].size();
+    while (run < threads && seen * size_t(threads) >= total * size_t(run)) runStart[size_t(run++)] = b + 1;
+  }
+  std::vector<std::vector<Brick>> runs(static_cast<size_t>(threads));
+  const int bits = maps.front()->bucketShift_;
+  onThreads(threads, [&](int t) {
+    std::vector<Brick>& out = runs[size_t(t)];
+    std::vector<Brick> bucket, scratch;
+    for (size_t b = runStart[size_t(t)]; b < runStart[size_t(t) + 1]; ++b) {
+      bucket.clear();
+      for (BrickMap* map : maps) {
+        std::vector<Brick>& part = map->buckets_[b];
+        bucket.insert(bucket.end(), part.begin(), part.end());
+        part = {};
+      }
+      radixSortBricks(bucket, bits, scratch);
+      mergeEqualNeighbours(bucket);
+      out.insert(out.end(), bucket.begin(), bucket.end());
+    }
+  });
+  for (BrickMap* map : maps) *map = BrickMap(map->depth_);
+  if (runs.size() == 1) return std::move(runs.front());
+  size_t size = 0;
+  for (const auto& r : runs) size += r.size();
+  std::vector<Brick> sorted;
+  sorted.reserve(size);
+  for (auto& r : runs) {
+    sorted.insert(sorted.end(), r.begin(), r.end());
+    r = {};
+  }
+  return sorted;
 }
 
 }  // namespace svodag

@@ -2,9 +2,13 @@
 // Voxels collected into bricks while a stage writes them in any order. Writes
 // go to a small direct-mapped cache of whole bricks (64 KiB, stays in L2);
 // a brick leaves it, when another brick needs its line, by being appended to
-// a log. Appends are sequential, so no write ever waits on a random memory
-// access. The log is sorted by key (radix sort) and its duplicates merged
-// when it has doubled since the last time, and at the end.
+// one of up to 4096 buckets, chosen by the brick key's top bits. Evicted
+// bricks are spatially close, so the appends touch few buckets at a time and
+// never wait on a random memory access. At the end each bucket is sorted on
+// its own (small: it stays in cache) and its duplicates merged; the buckets
+// in order are then the sorted bricks. When the buckets together have grown
+// to twice what the last compaction left, they are compacted the same way,
+// which bounds the memory where the same brick is evicted many times.
 #include <algorithm>
 #include <array>
 #include <cstdint>
@@ -15,13 +19,14 @@
 
 namespace svodag {
 
-// Sorts bricks by key, least significant 11 bits first, in as many passes
-// as the largest key needs; `scratch` is resized to match.
-void radixSortBricks(std::vector<Brick>& bricks, std::vector<Brick>& scratch);
+// Sorts bricks whose keys agree above the low `bits` bits, in passes of at
+// most 11 bits, least significant first; `scratch` is resized to match.
+void radixSortBricks(std::vector<Brick>& bricks, int bits, std::vector<Brick>& scratch);
 
 class BrickMap {
  public:
-  BrickMap() { cache_.fill(Brick{kEmpty, 0}); }
+  // Brick keys of a grid of 2^depth voxels per axis have 3 * (depth - 2) bits.
+  explicit BrickMap(int depth);
 
   void set(int64_t x, int64_t y, int64_t z) { setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})); }
 
@@ -39,45 +44,28 @@ class BrickMap {
   }
 
   // The bricks in canonical (sorted) order; the map is left empty.
-  std::vector<Brick> takeSorted() {
-    for (Brick& line : cache_)
-      if (line.key != kEmpty) log_.push_back(line), line = {kEmpty, 0};
-    compact();
-    std::vector<Brick> out = std::move(log_);
-    *this = BrickMap();
-    return out;
-  }
+  std::vector<Brick> takeSorted();
+
+  // The union of several maps' bricks (ORed where keys repeat), sorted, on
+  // `threads` threads: each takes a run of buckets from every map. The maps
+  // must share a depth and are left empty.
+  static std::vector<Brick> takeSortedUnion(std::vector<BrickMap*> maps, int threads);
 
  private:
   static constexpr uint64_t kEmpty = ~uint64_t{0};  // not a brick key: keys use at most 57 bits
   static constexpr size_t kCacheLines = 4096;
+  static constexpr int kMaxBucketBits = 12;
 
-  [[gnu::noinline, gnu::cold]] void evict(const Brick& brick) {
-    log_.push_back(brick);
-    if (log_.size() >= nextCompaction_) {
-      compact();
-      nextCompaction_ = std::max<size_t>(size_t{1} << 20, 2 * log_.size());
-    }
-  }
-
-  // Sorts only what was appended since the last compaction, then merges it
-  // with the sorted part: the log is never sorted twice.
-  void compact() {
-    std::vector<Brick> tail(log_.begin() + std::ptrdiff_t(sorted_), log_.end());
-    radixSortBricks(tail, scratch_);
-    std::copy(tail.begin(), tail.end(), log_.begin() + std::ptrdiff_t(sorted_));
-    std::inplace_merge(log_.begin(), log_.begin() + std::ptrdiff_t(sorted_), log_.end(),
-                       [](const Brick& a, const Brick& b) { return a.key < b.key; });
-    mergeEqualNeighbours(log_);
-    sorted_ = log_.size();
-    scratch_.clear();
-    scratch_.shrink_to_fit();
-  }
+  [[gnu::noinline, gnu::cold]] void evict(const Brick& brick);
+  void flushCache();
+  void compact();
 
   std::array<Brick, kCacheLines> cache_;
-  std::vector<Brick> log_, scratch_;
-  size_t sorted_ = 0;  // log_[0, sorted_) is sorted and unique
-  size_t nextCompaction_ = size_t{1} << 20;
+  int depth_;
+  int bucketShift_;  // a brick's bucket is key >> bucketShift_
+  std::vector<std::vector<Brick>> buckets_;
+  size_t logged_ = 0;  // bricks in all buckets
+  size_t nextCompaction_ = size_t{1} << 22;
 };
 
 }  // namespace svodag

@@ -107,8 +107,10 @@ int exactNormalSign(const Vec3 v[3], int axis) {
 // Each has one error bound for the whole triangle, taken at the far corner
 // of its cell range: a value beyond +-bound has the sign of the exact value.
 struct TriangleConstraints {
-  // column: f = colA * pa + colB * pb + colK
-  double colA[3], colB[3], colK[3], colError[3];
+  // column: f = colA * pa + colB * pb + colK (the square touches the
+  // projection); with colInsideK instead of colK, the whole square lies
+  // inside it (the edge function at the square's least favourable corner)
+  double colA[3], colB[3], colK[3], colInsideK[3], colError[3];
   bool columnAlways;
   // cell: f = K + A * pa + B * pb + C * pc
   double K[8], A[8], B[8], C[8], error[8];
@@ -131,6 +133,7 @@ struct TriangleConstraints {
     };
     edges(a, b, sign[c], colA, colB, colK, colError);
     columnAlways = sign[c] == 0;
+    for (int i = 0; i < 3; ++i) colInsideK[i] = colK[i] - std::abs(colA[i]) - std::abs(colB[i]);
 
     // The plane: low = n.(cell - v0) + sum min(0, n_k) <= 0 and high = ... + sum max(0, n_k) >= 0.
     const Vec3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]);
@@ -162,8 +165,22 @@ struct TriangleConstraints {
     return result;
   }
 
-  void columnBases(double pa, double pb, double base[8]) const {
-    for (int k = 0; k < 8; ++k) base[k] = K[k] + A[k] * pa + B[k] * pb;
+  // Rigorous: true only if the column's closed square lies inside the
+  // projected triangle. Then every cell of the column that touches the plane
+  // touches the triangle (the touching point projects into the triangle), so
+  // the plane alone decides the column's cells. The functions are linear
+  // along a row: two inside columns have only inside columns between them.
+  bool columnInside(double pa, double pb) const {
+    if (columnAlways) return false;
+    bool inside = true;
+    for (int i = 0; i < 3; ++i) inside &= colA[i] * pa + colB[i] * pb + colInsideK[i] > colError[i];
+    return inside;
+  }
+
+  // The constraints' values at the column's cell 0: the plane's two (k < 2),
+  // or all eight.
+  void columnBases(double pa, double pb, double base[8], int count) const {
+    for (int k = 0; k < count; ++k) base[k] = K[k] + A[k] * pa + B[k] * pb;
   }
 
   // The plane's two constraints decide the cell's place in the column: with
@@ -249,7 +266,7 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
 }  // namespace
 
 Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
-    : transform_(transform), depth_(depth), gridSize_(int64_t{1} << depth), mode_(mode), fill_(fill) {
+    : transform_(transform), depth_(depth), gridSize_(int64_t{1} << depth), mode_(mode), fill_(fill), bricks_(depth) {
   for (int a = 0; a < 3; ++a) window_.lo[a] = 0, window_.hi[a] = gridSize_ - 1;
   if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
   if (!transform.isValid()) throw Error(ErrorKind::Usage, "the world transform is not valid");
@@ -365,6 +382,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     // approximate interval, one column wider on each side; each column in it
     // is still decided by the rigorous test.
     int64_t pbFirst = loop.lo[b], pbLast = loop.hi[b];
+    int64_t insideFirst = 1, insideLast = 0;  // columns [insideFirst, insideLast] lie inside the projection
     if (!exactOnly && !tests.columnAlways) {
       double lo = double(pbFirst) - 1, hi = double(pbLast) + 1;
       for (int i = 0; i < 3; ++i) {
@@ -376,10 +394,30 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       if (!(lo <= hi)) continue;
       pbFirst = std::max<int64_t>(pbFirst, int64_t(std::floor(lo)) - 1);
       pbLast = std::min<int64_t>(pbLast, int64_t(std::ceil(hi)) + 1);
+      // The columns that lie inside the projection: an approximate interval,
+      // one column narrower on each side, kept only if its two ends pass the
+      // rigorous test (then, by linearity, every column between them does).
+      double insideLo = lo, insideHi = hi;
+      for (int i = 0; i < 3; ++i) {
+        const double constant = tests.colA[i] * double(pa) + tests.colInsideK[i];
+        if (tests.colB[i] > 0) insideLo = std::max(insideLo, -constant / tests.colB[i]);
+        else if (tests.colB[i] < 0) insideHi = std::min(insideHi, -constant / tests.colB[i]);
+        else if (!(constant > tests.colError[i])) insideLo = insideHi + 1;
+      }
+      if (insideLo <= insideHi) {
+        insideFirst = std::max<int64_t>(pbFirst, int64_t(std::ceil(insideLo)) + 1);
+        insideLast = std::min<int64_t>(pbLast, int64_t(std::floor(insideHi)) - 1);
+        if (insideFirst > insideLast || !tests.columnInside(double(pa), double(insideFirst)) ||
+            !tests.columnInside(double(pa), double(insideLast)))
+          insideFirst = 1, insideLast = 0;
+      } else {
+        insideFirst = 1, insideLast = 0;
+      }
     }
     const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
     for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
-      const Decision column = exactOnly ? Decision::Maybe : tests.column(double(pa), double(pb));
+      const bool inside = pb >= insideFirst && pb <= insideLast;
+      const Decision column = exactOnly ? Decision::Maybe : inside ? Decision::In : tests.column(double(pa), double(pb));
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
@@ -393,7 +431,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         for (int64_t pc = first; pc <= last; ++pc) cell[c] = pc, exact(cell);
         continue;
       }
-      tests.columnBases(double(pa), double(pb), base);
+      tests.columnBases(double(pa), double(pb), base, inside ? 2 : 8);
       const bool columnMaybe = column == Decision::Maybe;
       // Cells in [sureFirst, sureLast] surely touch the plane: the exact
       // heights lie within `widen` of lo and hi.
@@ -404,7 +442,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         const double z = double(pc);
         const Decision plane = z >= sureLo && z <= sureHi ? Decision::In : tests.planeCell(base, z);
         if (plane == Decision::Out) continue;
-        const Decision d = tests.edgeCell(base, z, columnMaybe || plane == Decision::Maybe);
+        const Decision d = inside ? plane : tests.edgeCell(base, z, columnMaybe || plane == Decision::Maybe);
         if (d == Decision::In) {
           bricks_.setKey(columnKey | keyC);
         } else if (d == Decision::Maybe) {
@@ -583,44 +621,12 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
     }
     set = first.finish();
   } else {
-    // Each share sorts its own bricks (in parallel); then the sorted runs are
-    // merged, duplicates ORed, in parallel too: each thread takes one range
-    // of keys (split at quantiles of the largest run) from every run.
-    std::vector<VoxelSet> parts(shares.size());
-    const int threads = int(shares.size());
-    onThreads(threads, [&](int i) { parts[i] = shares[i].finish(); });
+    // The shares' buckets are merged and sorted together, a run of buckets
+    // per thread.
+    std::vector<BrickMap*> maps;
+    for (Voxelizer& share : shares) maps.push_back(&share.bricks_);
     set.depth = first.depth_;
-    size_t largest = 0;
-    for (size_t i = 1; i < parts.size(); ++i)
-      if (parts[i].bricks.size() > parts[largest].bricks.size()) largest = i;
-    std::vector<uint64_t> splits = {0};
-    for (int j = 1; j < threads; ++j) {
-      const auto& runs = parts[largest].bricks;
-      splits.push_back(runs.empty() ? ~uint64_t{0} : runs[runs.size() * size_t(j) / size_t(threads)].key);
-    }
-    splits.push_back(~uint64_t{0});
-    auto byKey = [](const Brick& b, uint64_t key) { return b.key < key; };
-    std::vector<std::vector<Brick>> ranges(static_cast<size_t>(threads));
-    onThreads(threads, [&](int j) {
-      std::vector<Brick>& out = ranges[size_t(j)];
-      for (const VoxelSet& part : parts) {
-        const auto begin = std::lower_bound(part.bricks.begin(), part.bricks.end(), splits[size_t(j)], byKey);
-        const auto end = j + 1 == threads ? part.bricks.end() : std::lower_bound(begin, part.bricks.end(), splits[size_t(j) + 1], byKey);
-        const size_t middle = out.size();
-        out.insert(out.end(), begin, end);
-        std::inplace_merge(out.begin(), out.begin() + std::ptrdiff_t(middle), out.end(),
-                           [](const Brick& a, const Brick& b) { return a.key < b.key; });
-      }
-      mergeEqualNeighbours(out);
-    });
-    parts.clear();
-    size_t total = 0;
-    for (const auto& r : ranges) total += r.size();
-    set.bricks.reserve(total);
-    for (auto& r : ranges) {
-      set.bricks.insert(set.bricks.end(), r.begin(), r.end());
-      r = {};
-    }
+    set.bricks = BrickMap::takeSortedUnion(maps, int(shares.size()));
   }
   if (total) {
     *total = {};

@@ -1,7 +1,8 @@
 // Throughput of conservative voxelization, side by side with OpenVDB's
 // meshToVolume (unsigned distance field, narrow band of one voxel) on the same
 // mesh and grid, in the same run. Prints a Markdown table.
-//   voxelize_bench MESH... [--depths 12,13] [--repeat 3]
+//   voxelize_bench MESH... [--depths 12,13] [--repeat 3] [--no-peer]
+// --no-peer skips OpenVDB (for profiling svodag alone).
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/MeshToVolume.h>
 
@@ -46,12 +47,15 @@ int main(int argc, char** argv) {
   std::vector<std::string> meshes;
   std::vector<int> depths{12, 13};
   int repeat = 3;
+  bool peer = true;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--depths" && i + 1 < argc) {
       depths = bench::parseDepthList(argv[++i]);
     } else if (arg == "--repeat" && i + 1 < argc) {
       repeat = std::stoi(argv[++i]);
+    } else if (arg == "--no-peer") {
+      peer = false;
     } else {
       meshes.push_back(arg);
     }
@@ -87,7 +91,7 @@ int main(int argc, char** argv) {
       struct { double seconds; uint64_t active; } vdb{-1, 0};
       int channel[2];
       if (pipe(channel) != 0) return 1;
-      const pid_t child = fork();
+      const pid_t child = peer ? fork() : -1;
       if (child == 0) {
         close(channel[0]);
         const rlimit cap{kOpenVdbMemoryCap, kOpenVdbMemoryCap};
@@ -106,9 +110,13 @@ int main(int argc, char** argv) {
       close(channel[1]);
       if (read(channel[0], &vdb, sizeof vdb) != sizeof vdb) vdb.seconds = -1;  // killed: out of memory
       close(channel[0]);
-      waitpid(child, nullptr, 0);
+      if (child > 0) waitpid(child, nullptr, 0);
       char vdbTime[64], vdbActive[64], ratio[64];
-      if (vdb.seconds >= 0) {
+      if (!peer) {
+        std::snprintf(vdbTime, sizeof vdbTime, "not run");
+        std::snprintf(vdbActive, sizeof vdbActive, "—");
+        std::snprintf(ratio, sizeof ratio, "—");
+      } else if (vdb.seconds >= 0) {
         std::snprintf(vdbTime, sizeof vdbTime, "%.3f", vdb.seconds);
         std::snprintf(vdbActive, sizeof vdbActive, "%llu", (unsigned long long)vdb.active);
         std::snprintf(ratio, sizeof ratio, "%.1f×", vdb.seconds / two);
