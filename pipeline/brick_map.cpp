@@ -87,33 +87,32 @@ std::vector<Brick> BrickMap::takeSortedUnion(std::vector<BrickMap*> maps, int th
     for (BrickMap* map : maps) seen += map->buckets_[b].size();
     while (run < threads && seen * size_t(threads) >= total * size_t(run)) runStart[size_t(run++)] = b + 1;
   }
-  std::vector<std::vector<Brick>> runs(static_cast<size_t>(threads));
+  // Each bucket is gathered into the first map's, sorted and merged; then,
+  // at offsets known from the merged sizes, copied out, again a run per thread.
   const int bits = maps.front()->bucketShift_;
+  std::vector<std::vector<Brick>>& merged = maps.front()->buckets_;
   onThreads(threads, [&](int t) {
-    std::vector<Brick>& out = runs[size_t(t)];
-    std::vector<Brick> bucket, scratch;
+    std::vector<Brick> scratch;
     for (size_t b = runStart[size_t(t)]; b < runStart[size_t(t) + 1]; ++b) {
-      bucket.clear();
-      for (BrickMap* map : maps) {
-        std::vector<Brick>& part = map->buckets_[b];
-        bucket.insert(bucket.end(), part.begin(), part.end());
+      for (size_t m = 1; m < maps.size(); ++m) {
+        std::vector<Brick>& part = maps[m]->buckets_[b];
+        merged[b].insert(merged[b].end(), part.begin(), part.end());
         part = {};
       }
-      radixSortBricks(bucket, bits, scratch);
-      mergeEqualNeighbours(bucket);
-      out.insert(out.end(), bucket.begin(), bucket.end());
+      radixSortBricks(merged[b], bits, scratch);
+      mergeEqualNeighbours(merged[b]);
+    }
+  });
+  std::vector<size_t> offset(bucketCount + 1, 0);
+  for (size_t b = 0; b < bucketCount; ++b) offset[b + 1] = offset[b] + merged[b].size();
+  std::vector<Brick> sorted(offset[bucketCount]);
+  onThreads(threads, [&](int t) {
+    for (size_t b = runStart[size_t(t)]; b < runStart[size_t(t) + 1]; ++b) {
+      std::copy(merged[b].begin(), merged[b].end(), sorted.begin() + std::ptrdiff_t(offset[b]));
+      merged[b] = {};
     }
   });
   for (BrickMap* map : maps) *map = BrickMap(map->depth_);
-  if (runs.size() == 1) return std::move(runs.front());
-  size_t size = 0;
-  for (const auto& r : runs) size += r.size();
-  std::vector<Brick> sorted;
-  sorted.reserve(size);
-  for (auto& r : runs) {
-    sorted.insert(sorted.end(), r.begin(), r.end());
-    r = {};
-  }
   return sorted;
 }
 

@@ -294,10 +294,12 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
   }
 }
 
-// Two builds of the hot loop, picked when the library loads: SSE4.1 rounds
-// (ceil, floor) in one instruction where SSE2 needs eight. No FMA: the same
-// operations, so the same results, on every machine.
-__attribute__((target_clones("default", "arch=x86-64-v2")))
+// Three builds of the hot loop, picked when the library loads: SSE4.1 rounds
+// (ceil, floor) in one instruction where SSE2 needs eight, and x86-64-v3 has
+// AVX2 and fused multiply-adds. Fusing changes roundings, never voxels: every
+// decision is taken against an error bound far above either rounding, and
+// the ambiguous ones exactly, so each build gives `exact`'s voxels.
+__attribute__((target_clones("default", "arch=x86-64-v2", "arch=x86-64-v3")))
 void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // `range` bounds the error estimates; `loop` (range within the window) bounds
   // the cells visited, so a window changes which cells are visited, never how
@@ -377,10 +379,12 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
+  uint64_t candidates = 0;  // counted here, added to stats_ once: a member would be stored every column
   for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
-    // The columns of this row that the projection onto (a, b) may touch: an
-    // approximate interval, one column wider on each side; each column in it
-    // is still decided by the rigorous test.
+    // The columns of this row that the projection onto (a, b) may touch. A
+    // column outside [lo, hi] has a computed edge function below -colError
+    // (the bound is far above the rounding of lo and hi), so it is out; each
+    // column inside is still decided by the rigorous test.
     int64_t pbFirst = loop.lo[b], pbLast = loop.hi[b];
     int64_t insideFirst = 1, insideLast = 0;  // columns [insideFirst, insideLast] lie inside the projection
     if (!exactOnly && !tests.columnAlways) {
@@ -392,26 +396,27 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         else if (constant < 0) lo = hi + 1;  // the whole row is out
       }
       if (!(lo <= hi)) continue;
-      pbFirst = std::max<int64_t>(pbFirst, int64_t(std::floor(lo)) - 1);
-      pbLast = std::min<int64_t>(pbLast, int64_t(std::ceil(hi)) + 1);
+      pbFirst = std::max<int64_t>(pbFirst, int64_t(std::floor(lo)));
+      pbLast = std::min<int64_t>(pbLast, int64_t(std::ceil(hi)));
       // The columns that lie inside the projection: an approximate interval,
-      // one column narrower on each side, kept only if its two ends pass the
-      // rigorous test (then, by linearity, every column between them does).
+      // kept only where its two ends pass the rigorous test (then, by
+      // linearity, every column between them does); an end that fails moves
+      // one column inward once.
       double insideLo = lo, insideHi = hi;
       for (int i = 0; i < 3; ++i) {
-        const double constant = tests.colA[i] * double(pa) + tests.colInsideK[i];
+        const double constant = tests.colA[i] * double(pa) + tests.colInsideK[i] - tests.colError[i];
         if (tests.colB[i] > 0) insideLo = std::max(insideLo, -constant / tests.colB[i]);
         else if (tests.colB[i] < 0) insideHi = std::min(insideHi, -constant / tests.colB[i]);
-        else if (!(constant > tests.colError[i])) insideLo = insideHi + 1;
+        else if (!(constant > 0)) insideLo = insideHi + 1;
       }
       if (insideLo <= insideHi) {
-        insideFirst = std::max<int64_t>(pbFirst, int64_t(std::ceil(insideLo)) + 1);
-        insideLast = std::min<int64_t>(pbLast, int64_t(std::floor(insideHi)) - 1);
+        insideFirst = std::max<int64_t>(pbFirst, int64_t(std::ceil(insideLo)));
+        insideLast = std::min<int64_t>(pbLast, int64_t(std::floor(insideHi)));
+        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideFirst))) ++insideFirst;
+        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideLast))) --insideLast;
         if (insideFirst > insideLast || !tests.columnInside(double(pa), double(insideFirst)) ||
             !tests.columnInside(double(pa), double(insideLast)))
           insideFirst = 1, insideLast = 0;
-      } else {
-        insideFirst = 1, insideLast = 0;
       }
     }
     const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
@@ -426,7 +431,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       if (first > last) continue;
       cell[a] = pa;
       cell[b] = pb;
-      stats_.candidatePairs += uint64_t(last - first + 1);
+      candidates += uint64_t(last - first + 1);
       if (exactOnly) {
         for (int64_t pc = first; pc <= last; ++pc) cell[c] = pc, exact(cell);
         continue;
@@ -452,6 +457,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       }
     }
   }
+  stats_.candidatePairs += candidates;
 }
 
 void Voxelizer::thin(const Vec3 v[3]) {
