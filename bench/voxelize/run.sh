@@ -18,5 +18,6 @@ scans=("$top/data/bunny.ply")
   echo "Goal (issue 3): at least 100 M voxels/s on 2 threads and at least 20× OpenVDB's time."
   echo
   "$build/bench/voxelize_bench" "${scans[@]}" --depths 12,13 --repeat 3
+  cat "$top/bench/voxelize/notes.md"
 } >"$top/docs/voxelize.md"
 cat "$top/docs/voxelize.md"
