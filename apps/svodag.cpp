@@ -98,9 +98,10 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
-  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
+  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
                out.c_str(), scene.width, scene.height, static_cast<unsigned long long>(stats.primaryRays),
-               static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.shadowRays),
+               static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.beams),
+               static_cast<unsigned long long>(stats.emptyBeams), static_cast<unsigned long long>(stats.shadowRays),
                static_cast<unsigned long long>(stats.aoRays), double(stats.rays()) / stats.seconds / 1e6,
                double(stats.steps) / double(std::max<uint64_t>(1, stats.rays())), stats.seconds);
   return 0;

@@ -87,7 +87,7 @@ Scene parseScene(const std::string& text, const std::string& name, const std::st
   } catch (const Json::parse_error& e) {
     throw Error(ErrorKind::Usage, name + ": not JSON: byte " + std::to_string(e.byte) + ": " + e.what());
   }
-  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "threads"});
+  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "beams", "threads"});
   Scene scene;
   if (!j.contains("dag") || !j["dag"].is_string() || j["dag"].get<std::string>().empty()) r.fail("dag", "expected the path of a .svdag file");
   const std::filesystem::path dag = j["dag"].get<std::string>();
@@ -95,6 +95,10 @@ Scene parseScene(const std::string& text, const std::string& name, const std::st
   if (j.contains("width")) scene.width = r.integer(j["width"], "width", 1, 16384);
   if (j.contains("height")) scene.height = r.integer(j["height"], "height", 1, 16384);
   if (j.contains("lod")) scene.lodPixels = r.number(j["lod"], "lod", 0, 64);
+  if (j.contains("beams")) {
+    if (!j["beams"].is_boolean()) r.fail("beams", "expected true or false");
+    scene.beams = j["beams"].get<bool>();
+  }
   if (j.contains("threads")) scene.threads = r.integer(j["threads"], "threads", 0, 1024);
   if (j.contains("camera")) {
     const Json& c = j["camera"];
@@ -172,9 +176,9 @@ Box framingBox(const Tracer& tracer) {
   return {{double(b.lo[0]), double(b.lo[1]), double(b.lo[2])}, {double(b.hi[0]), double(b.hi[1]), double(b.hi[2])}};
 }
 
-Vec3 CameraRays::direction(int x, int y) const {
-  const double u = (2 * (x + 0.5) / width - 1) * tanHalfFov * aspect;
-  const double v = (1 - 2 * (y + 0.5) / height) * tanHalfFov;
+Vec3 CameraRays::directionAt(double x, double y) const {
+  const double u = (2 * x / width - 1) * tanHalfFov * aspect;
+  const double v = (1 - 2 * y / height) * tanHalfFov;
   return normalize(add(forward, add(scale(right, u), scale(up, v))));
 }
 
@@ -246,21 +250,42 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
   const double nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
 
   // Pixels go out in square tiles: neighbouring rays visit the same nodes,
-  // which then stay in cache.
-  constexpr int kTile = 16;
+  // which then stay in cache. Each tile's rays go out in beams of
+  // kBeam x kBeam pixels that start where their pyramid stops being empty,
+  // found on cubes about half a beam wide where the model is nearest (and,
+  // with a cone, no smaller than any cube a cone stops at, so that a beam
+  // never starts inside such a cube).
+  constexpr int kTile = 16, kBeam = 8;
+  const double pixelSlope = 2 * camera.tanHalfFov / scene.height;
+  int64_t beamCell = 1;
+  while (double(beamCell * 2) <= 0.5 * kBeam * pixelSlope * nearT && beamCell < (int64_t{1} << 20)) beamCell *= 2;
+  while (double(beamCell) < coneSlope * farT) beamCell *= 2;
   const int tilesAcross = (scene.width + kTile - 1) / kTile;
   const int tiles = tilesAcross * ((scene.height + kTile - 1) / kTile);
   std::atomic<int> nextTile{0};
-  std::atomic<uint64_t> hits{0}, steps{0}, shadowRays{0}, aoRays{0};
+  std::atomic<uint64_t> hits{0}, steps{0}, shadowRays{0}, aoRays{0}, beams{0}, emptyBeams{0};
   auto work = [&] {
-    uint64_t myHits = 0, mySteps = 0, myShadow = 0, myAo = 0;
+    uint64_t myHits = 0, mySteps = 0, myShadow = 0, myAo = 0, myBeams = 0, myEmptyBeams = 0;
     for (int tile; (tile = nextTile.fetch_add(1)) < tiles;) {
-      const int x0 = tile % tilesAcross * kTile, y0 = tile / tilesAcross * kTile;
-      for (int y = y0; y < std::min(y0 + kTile, scene.height); ++y)
-      for (int x = x0; x < std::min(x0 + kTile, scene.width); ++x) {
+      const int tx = tile % tilesAcross * kTile, ty = tile / tilesAcross * kTile;
+      for (int by = ty; by < std::min(ty + kTile, scene.height); by += kBeam)
+      for (int bx = tx; bx < std::min(tx + kTile, scene.width); bx += kBeam) {
+      const int bx1 = std::min(bx + kBeam, scene.width), by1 = std::min(by + kBeam, scene.height);
+      double tStart = 0;
+      if (scene.beams) {
+        // The pyramid through the beam's outer pixel edges: half a pixel
+        // wider than its rays' centres on every side.
+        const std::array<Vec3, 4> corners = {camera.directionAt(bx, by), camera.directionAt(bx1, by),
+                                             camera.directionAt(bx1, by1), camera.directionAt(bx, by1)};
+        tStart = tracer.beamStart(camera.eye, corners, beamCell);
+        ++myBeams;
+        myEmptyBeams += tStart == kNoLimit;
+      }
+      for (int y = by; y < by1; ++y)
+      for (int x = bx; x < bx1; ++x) {
         const size_t p = size_t(y) * size_t(scene.width) + size_t(x);
         const Vec3 dir = camera.direction(x, y);
-        const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope);
+        const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
         mySteps += h.steps;
         float* rgb = &image.rgb[p * 3];
         if (!h.hit) {
@@ -321,8 +346,9 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
         for (size_t c = 0; c < 3; ++c) image.normal[p * 3 + c] = float(n[c]);
         image.alpha[p] = 1;
       }
+      }
     }
-    hits += myHits, steps += mySteps, shadowRays += myShadow, aoRays += myAo;
+    hits += myHits, steps += mySteps, shadowRays += myShadow, aoRays += myAo, beams += myBeams, emptyBeams += myEmptyBeams;
   };
   const int threads = scene.threads > 0 ? scene.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   std::vector<std::thread> pool;
@@ -333,6 +359,8 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
     stats->primaryRays = pixels;
     stats->shadowRays = shadowRays;
     stats->aoRays = aoRays;
+    stats->beams = beams;
+    stats->emptyBeams = emptyBeams;
     stats->hits = hits;
     stats->steps = steps;
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -51,6 +51,10 @@ struct Scene {
   // the ray meets it (a DAG deeper than the picture needs is then traced
   // only as deep as it shows). Shadow and AO rays are always exact.
   double lodPixels = 0;
+  // Primary rays go out in beams of 8x8 pixels: each beam first finds how
+  // far its pyramid is empty (Tracer::beamStart) and its rays start there.
+  // The hits are the same either way; false traces every ray from the eye.
+  bool beams = true;
   int threads = 0;  // 0: one per core
 };
 
@@ -58,7 +62,7 @@ struct Scene {
 //   {"dag": "bunny.svdag", "camera": "fit", "width": 1024, "height": 1024,
 //    "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]},
 //                "ao": {"samples": 16, "radius": 8}}}
-// "lod": pixels (Scene::lodPixels) is optional.
+// "lod": pixels (Scene::lodPixels) and "beams": false are optional.
 // `camera` is "fit", {"fit": true, "azimuth": .., "elevation": .., "fov": ..}
 // or {"position": [..], "target": [..], "up": [..], "fov": ..} in world units.
 // Unknown keys and values out of range are errors that name the file and
@@ -68,6 +72,7 @@ Scene readScene(const std::string& path);
 
 struct RenderStats {
   uint64_t primaryRays = 0, shadowRays = 0, aoRays = 0;
+  uint64_t beams = 0, emptyBeams = 0;  // primary beams, and those that found nothing (their rays take no step)
   uint64_t hits = 0;   // primary rays that hit
   uint64_t steps = 0;  // traversal steps of all rays
   double seconds = 0;
@@ -94,7 +99,9 @@ struct CameraRays {
   Vec3 eye, forward, right, up;
   double tanHalfFov = 0, aspect = 1;
   int width = 1, height = 1;
-  Vec3 direction(int x, int y) const;
+  Vec3 direction(int x, int y) const { return directionAt(x + 0.5, y + 0.5); }
+  // Through any point of the image: pixel (x, y) spans [x, x + 1) x [y, y + 1).
+  Vec3 directionAt(double x, double y) const;
 };
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& occupied);
 

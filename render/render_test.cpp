@@ -112,6 +112,48 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
   }
 }
 
+TEST(Render, BeamsChangeNoPixelOnlyTheWorkFromAnyViewWithOrWithoutLod) {
+  // Boxes of every size down to single voxels and one-voxel rods, some
+  // touching only at edges and corners, and scattered voxels.
+  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
+                               {{70, 70, 70}, {71, 71, 71}}, {{71, 71, 71}, {72, 72, 72}}, {{90, 20, 100}, {120, 50, 101}}};
+  uint64_t seed = 7;
+  for (int i = 0; i < 300; ++i) {
+    std::array<int64_t, 3> v;
+    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
+    solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
+  }
+  const Dag dag = dagOf(7, solids);
+  const auto tracer = makeDagTracer(dag.view());
+  const WorldTransform identity;
+  std::vector<Scene> views = {lookAt({64, 64, 400}, {64, 64, 64}, {0, 1, 0}, 101), lookAt({300, 250, 310}, {60, 50, 70}, {0, 1, 0}, 120),
+                              lookAt({-90, 20, 40}, {64, 64, 64}, {0, 0, 1}, 97), lookAt({64.5, 64.5, 64.5}, {0, 0, 0}, {0, 1, 0}, 64)};
+  Scene fit;
+  fit.width = 130, fit.height = 90;
+  views.push_back(fit);
+  for (size_t v = 0; v < views.size(); ++v)
+    for (double lod : {0.0, 1.0, 3.0}) {
+      Scene with = views[v], without = views[v];
+      with.lodPixels = without.lodPixels = lod;
+      without.beams = false;
+      RenderStats beamed, plain;
+      const Image a = render(*tracer, identity, with, &beamed), b = render(*tracer, identity, without, &plain);
+      const std::string what = "view " + std::to_string(v) + " lod " + std::to_string(lod);
+      EXPECT_EQ(a.rgb, b.rgb) << what;
+      EXPECT_EQ(a.depth, b.depth) << what;
+      EXPECT_EQ(a.normal, b.normal) << what;
+      EXPECT_EQ(a.alpha, b.alpha) << what;
+      EXPECT_EQ(beamed.hits, plain.hits) << what;
+      EXPECT_GT(beamed.hits, 0u) << what;
+      EXPECT_GT(beamed.beams, 0u) << what;
+      EXPECT_EQ(plain.beams, 0u) << what;
+      EXPECT_LE(beamed.steps, plain.steps) << what;
+      // View 3 starts inside the grid, amid the voxels; with a wide cone the
+      // beams look at cubes too coarse to be empty.
+      if (v != 3 && lod == 0) EXPECT_GT(beamed.emptyBeams, 0u) << what;
+    }
+}
+
 TEST(Render, ShadowsFallWhereTheSunIsBlockedAndOnlyWhenAskedFor) {
   // A floor slab with a tower on it; the sun low in +x casts the tower's
   // shadow towards -x. Seen from above, every floor pixel is checked.

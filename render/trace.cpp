@@ -240,9 +240,13 @@ class TreeTracer final : public Tracer {
   TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr)
       : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes) {}
   int depth() const override { return tree_.depth(); }
-  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax,
-               double coneSlope) const override {
-    return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope);
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax, double coneSlope,
+               double tMin) const override {
+    return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope, tMin);
+  }
+  double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
+                   int64_t cellSize) const override {
+    return detail::beamStart(tree_, bounds_, origin, corners, cellSize);
   }
   uint64_t bytes() const override { return bytes_; }
   const VoxelBox& bounds() const override { return bounds_; }

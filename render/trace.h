@@ -56,8 +56,21 @@ class Tracer {
   // With coneSlope > 0 the ray is a cone of that width per unit of t (a
   // pixel's footprint): it stops at the first non-empty cube no wider than
   // the cone there, instead of going down to the voxel. 0: exact voxels.
+  // With tMin > 0 the ray starts at that distance: the hits are the same
+  // as from 0 when tMin is a beamStart bound for a pyramid holding the ray.
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
-                       double tMax = kNoLimit, double coneSlope = 0) const = 0;
+                       double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
+  // A distance from `origin` within which no set voxel lies in the pyramid
+  // spanned by the four unit directions `corners` (in order around it),
+  // found on non-empty cubes of `cellSize` voxels (a power of two: larger is
+  // cheaper and looser); infinity when no set voxel lies in the pyramid, so
+  // that no ray inside it hits. Rays of one tile of pixels share it and
+  // skip the empty space before it (Laine and Karras's beam optimization,
+  // made exact). A tracer that cannot tell returns 0.
+  virtual double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
+                           int64_t cellSize) const {
+    return 0;
+  }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
   virtual const VoxelBox& bounds() const = 0;

@@ -57,9 +57,14 @@ inline uint32_t nonZeroBytes(uint64_t brick) {
   return uint32_t(((t & 0x0101010101010101ull) * 0x0102040810204080ull) >> 56);
 }
 
+// With tMin > 0 the walk starts at t = tMin, in the cells the ray goes into
+// there. That gives the same hits as from t = 0 when no set voxel lies
+// within tMin of the origin (beamStart below gives such a bound): the only
+// cells a ray visits differently are those it would touch exactly at tMin
+// and leave at once, and a set voxel there would lie within tMin.
 template <class Tree>
 RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-              double coneSlope) {
+              double coneSlope, double tMin = 0) {
   using Ref = typename Tree::Ref;
   RayHit out;
   if (tree.empty() || bounds.empty()) return out;
@@ -106,6 +111,7 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     if (t0 > t) t = t0, axis = a;
     tExit = std::min(tExit, t1);
   }
+  if (tMin > t) t = tMin, axis = -1;
   if (!(t <= tExit) || t > tMax) return out;
 
   // A node on the path: its mask, the octant being visited, its corner, and
@@ -205,6 +211,105 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     octant ^= 1 << exitAxis;
   }
   return out;
+}
+
+// A lower bound on the distance from `o` to every set voxel in the pyramid
+// with apex `o` spanned by the four directions `corner` (in order around
+// it): the least distance to a non-empty cube of `cellSize` voxels (a power
+// of two) that meets the pyramid, or infinity when none does. The walk goes
+// down only through non-empty nodes that meet the pyramid and are nearer
+// than the best cube so far, nearest first.
+//
+// Rigour: a cube is dropped only when all of it lies outside one of the
+// pyramid's side planes by more than a margin far above the rounding of the
+// plane test, and the distance is rounded down by a relative 1e-9; the
+// caller widens the pyramid by half a pixel, far more than the rounding of
+// its rays' directions.
+template <class Tree>
+double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
+                 const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize) {
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  if (tree.empty() || bounds.empty()) return kNone;
+  using Ref = typename Tree::Ref;
+  using V = std::array<double, 3>;
+  auto cross = [](const V& a, const V& b) { return V{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}; };
+  const V axisDir = {corner[0][0] + corner[1][0] + corner[2][0] + corner[3][0], corner[0][1] + corner[1][1] + corner[2][1] + corner[3][1],
+                     corner[0][2] + corner[1][2] + corner[2][2] + corner[3][2]};
+  std::array<V, 4> normal;
+  for (int i = 0; i < 4; ++i) {
+    normal[size_t(i)] = cross(corner[size_t(i)], corner[size_t((i + 1) % 4)]);
+    V& n = normal[size_t(i)];
+    if (n[0] * axisDir[0] + n[1] * axisDir[1] + n[2] * axisDir[2] < 0) n = {-n[0], -n[1], -n[2]};
+  }
+  const int depth = tree.depth();
+  const int64_t gridSize = int64_t{1} << depth;
+  // The cube [lo, lo + size): outside the pyramid, or its distance from o.
+  auto outside = [&](const std::array<int64_t, 3>& lo, int64_t size) {
+    for (const V& n : normal) {
+      double best = 0, scale = 0;  // n . (p - o) at the cube's corner farthest along n
+      for (int a = 0; a < 3; ++a) {
+        const double p = double(lo[size_t(a)] + (n[size_t(a)] > 0 ? size : 0)) - o[size_t(a)];
+        best += n[size_t(a)] * p;
+        scale += std::abs(n[size_t(a)]) * (std::abs(p) + 1);
+      }
+      if (best < -1e-9 * scale) return true;
+    }
+    return false;
+  };
+  auto distance = [&](const std::array<int64_t, 3>& lo, int64_t size) {
+    double sum = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double below = double(lo[size_t(a)]) - o[size_t(a)], above = o[size_t(a)] - double(lo[size_t(a)] + size);
+      const double gap = std::max({below, above, 0.0});
+      sum += gap * gap;
+    }
+    return std::sqrt(sum) * (1 - 1e-9);
+  };
+  struct Node {
+    Ref ref;
+    int level;
+    std::array<int64_t, 3> corner;
+    double distance;
+  };
+  // Depth-first, nearest child last onto the stack; at most 7 waiting
+  // siblings per level.
+  std::array<Node, 8 * kMaxDepth> stack;
+  size_t top = 0;
+  const std::array<int64_t, 3> origin{0, 0, 0};
+  if (outside(origin, gridSize)) return kNone;
+  stack[top++] = {tree.root(), 0, origin, distance(origin, gridSize)};
+  double best = kNone;
+  while (top > 0) {
+    const Node node = stack[--top];
+    if (node.distance >= best) continue;
+    const int64_t half = gridSize >> (node.level + 1);
+    const uint32_t mask = tree.mask(node.level, node.ref);
+    std::array<Node, 8> children;
+    int count = 0;
+    for (int octant = 0; octant < 8; ++octant) {
+      if (!(mask >> octant & 1)) continue;
+      std::array<int64_t, 3> c;
+      for (int a = 0; a < 3; ++a) c[size_t(a)] = node.corner[size_t(a)] + (octant >> a & 1) * half;
+      bool inBounds = true;
+      for (int a = 0; a < 3; ++a)
+        inBounds &= c[size_t(a)] < bounds.hi[size_t(a)] && c[size_t(a)] + half > bounds.lo[size_t(a)];
+      if (!inBounds || outside(c, half)) continue;
+      const double dist = distance(c, half);
+      if (dist >= best) continue;
+      if (half <= cellSize || node.level + 1 == depth) {
+        best = dist;
+        continue;
+      }
+      children[size_t(count++)] = {tree.child(node.level, node.ref, mask, octant), node.level + 1, c, dist};
+    }
+    // Farthest first onto the stack, so the nearest is taken next (an
+    // insertion sort: at most eight).
+    for (int i = 1; i < count; ++i)
+      for (int k = i; k > 0 && children[size_t(k - 1)].distance < children[size_t(k)].distance; --k)
+        std::swap(children[size_t(k - 1)], children[size_t(k)]);
+    for (int i = 0; i < count; ++i) stack[top++] = children[size_t(i)];
+  }
+  return best;
 }
 
 }  // namespace svodag::detail

@@ -151,7 +151,7 @@ cat >"$work/scene.json" <<'JSON'
  "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]}, "ao": {"samples": 4, "radius": 3}}}
 JSON
 "$svodag" render "$work/scene.json" -o "$work/scene.exr" 2>"$work/err" || fail "render scene: $(cat "$work/err")"
-hits=$(sed -n 's/.*primary 4800 rays (\([0-9]*\) hit).*/\1/p' "$work/err")
+hits=$(sed -n 's/.*primary 4800 rays (\([0-9]*\) hit, [0-9]* beams, [0-9]* empty).*/\1/p' "$work/err")
 [ -n "$hits" ] && [ "$hits" -gt 0 ] || fail "scene render's counts: $(cat "$work/err")"
 shadow=$(sed -n 's/.*shadow \([0-9]*\) rays.*/\1/p' "$work/err")
 [ "$shadow" -gt 0 ] && [ "$shadow" -le "$hits" ] || fail "shadow rays $shadow for $hits hits"

@@ -124,18 +124,20 @@ int run(const Options& o) {
         speedRows += text;
       };
       row("DAG (.svdag)", dagTracer->bytes(), dagRates);
-      {
-        // Primary rays that stop at cubes one pixel wide (Scene::lodPixels).
-        Scene lod = sceneWith(o, false, 0);
-        lod.lodPixels = 1;
-        const Frame f = renderFrame(*dagTracer, transform, lod, 3);
-        RayRates r;
-        r.primary = double(f.stats.primaryRays) / f.seconds / 1e6;
+      // Primary rays only, in other ways: each from the eye (no beams), and
+      // stopping at cubes one pixel wide (Scene::lodPixels).
+      auto primaryRow = [&](const std::string& label, const Scene& scene) {
+        const Frame f = renderFrame(*dagTracer, transform, scene, 3);
         char text[256];
-        std::snprintf(text, sizeof text, "| %s | DAG, LOD 1 pixel | %s | %.1f | - | - |\n", grid.c_str(),
-                      mega(double(dagTracer->bytes())).c_str(), r.primary);
+        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | - | - |\n", grid.c_str(), label.c_str(),
+                      mega(double(dagTracer->bytes())).c_str(), double(f.stats.primaryRays) / f.seconds / 1e6);
         speedRows += text;
-      }
+      };
+      Scene noBeams = sceneWith(o, false, 0), lod = sceneWith(o, false, 0);
+      noBeams.beams = false;
+      lod.lodPixels = 1;
+      primaryRow("DAG, no beams", noBeams);
+      primaryRow("DAG, LOD 1 pixel", lod);
       {
         std::string cells;
         const int aoSamples[] = {0, 0, 4, 16, 64};
