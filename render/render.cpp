@@ -230,6 +230,165 @@ constexpr double kFaceOffset = 1e-4;
 
 }  // namespace
 
+void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const PrimaryRays& options, PixelSink& sink,
+                      PrimaryStats* stats) {
+  // Pixels go out in square tiles: neighbouring rays visit the same nodes,
+  // which then stay in cache. Each tile's rays go out in beams of
+  // kBeam x kBeam pixels that start where their pyramid stops being empty,
+  // found on cubes about half a beam wide where the model is nearest (and,
+  // with a cone, no smaller than any cube a cone stops at, so that a beam
+  // never starts inside such a cube).
+  constexpr int kTile = 16, kBeam = 8;
+  const Box box = framingBox(tracer);
+  const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
+  const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
+  const double nearT = std::max(0.0, centreDistance - boxRadius), farT = centreDistance + boxRadius;
+  const double pixelSlope = 2 * camera.tanHalfFov / camera.height;
+  const double coneSlope = options.lodPixels * pixelSlope;
+  int64_t beamCell = 1;
+  while (double(beamCell * 2) <= 0.5 * kBeam * pixelSlope * nearT && beamCell < (int64_t{1} << 20)) beamCell *= 2;
+  while (double(beamCell) < coneSlope * farT) beamCell *= 2;
+  const int tilesAcross = (camera.width + kTile - 1) / kTile;
+  const int tiles = tilesAcross * ((camera.height + kTile - 1) / kTile);
+  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  std::atomic<int> nextTile{0};
+  std::atomic<uint64_t> hits{0}, steps{0}, beams{0}, emptyBeams{0};
+  auto work = [&](int worker) {
+    uint64_t myHits = 0, mySteps = 0, myBeams = 0, myEmptyBeams = 0;
+    for (int tile; (tile = nextTile.fetch_add(1)) < tiles;) {
+      const int tx = tile % tilesAcross * kTile, ty = tile / tilesAcross * kTile;
+      for (int by = ty; by < std::min(ty + kTile, camera.height); by += kBeam)
+        for (int bx = tx; bx < std::min(tx + kTile, camera.width); bx += kBeam) {
+          const int bx1 = std::min(bx + kBeam, camera.width), by1 = std::min(by + kBeam, camera.height);
+          double tStart = 0;
+          if (options.beams) {
+            // The pyramid through the beam's outer pixel edges: half a pixel
+            // wider than its rays' centres on every side.
+            const std::array<Vec3, 4> corners = {camera.directionAt(bx, by), camera.directionAt(bx1, by),
+                                                 camera.directionAt(bx1, by1), camera.directionAt(bx, by1)};
+            tStart = tracer.beamStart(camera.eye, corners, beamCell);
+            ++myBeams;
+            myEmptyBeams += tStart == kNoLimit;
+          }
+          for (int y = by; y < by1; ++y)
+            for (int x = bx; x < bx1; ++x) {
+              const Vec3 dir = camera.direction(x, y);
+              const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
+              mySteps += h.steps;
+              myHits += h.hit;
+              sink.pixel(worker, x, y, dir, h);
+            }
+        }
+    }
+    hits += myHits, steps += mySteps, beams += myBeams, emptyBeams += myEmptyBeams;
+  };
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back(work, i);
+  work(0);
+  for (auto& t : pool) t.join();
+  if (stats) {
+    stats->rays = uint64_t(camera.width) * uint64_t(camera.height);
+    stats->hits = hits;
+    stats->steps = steps;
+    stats->beams = beams;
+    stats->emptyBeams = emptyBeams;
+  }
+}
+
+namespace {
+
+// Shades each primary hit, tracing the shadow and AO rays the scene calls
+// for, into the image.
+class Shader final : public PixelSink {
+ public:
+  struct alignas(64) Counts {  // one cache line per worker
+    uint64_t steps = 0, shadowRays = 0, aoRays = 0;
+  };
+  Shader(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, const CameraRays& camera, const Box& box,
+         int threads, Image& image)
+      : tracer(tracer), transform(transform), fx(scene.effects), camera(camera), width(scene.width), image(image),
+        light(normalize(scene.effects.light)), counts(size_t(threads)) {
+    // Depth shading spans the occupied box as seen from the eye.
+    const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
+    const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
+    nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
+  }
+
+  void pixel(int worker, int x, int y, const Vec3& dir, const RayHit& h) override {
+    const size_t p = size_t(y) * size_t(width) + size_t(x);
+    float* rgb = &image.rgb[p * 3];
+    if (!h.hit) {
+      rgb[0] = 0.11f, rgb[1] = 0.118f, rgb[2] = 0.141f;
+      return;
+    }
+    Counts& mine = counts[size_t(worker)];
+    const size_t a = size_t(h.axis);
+    Vec3 n{0, 0, 0};
+    n[a] = h.normalSign != 0 ? double(h.normalSign) : (dir[a] > 0 ? -1.0 : 1.0);
+    // The hit point, exactly on the face it entered.
+    Vec3 at = add(camera.eye, scale(dir, h.t));
+    if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
+    const Vec3 from = add(at, scale(n, kFaceOffset));
+    double sunVisible = 1, skyVisible = 1;
+    if (fx.shadowSun && dot(n, light) > 0) {
+      ++mine.shadowRays;
+      const RayHit s = tracer.trace(from, light);
+      mine.steps += s.steps;
+      if (s.hit) sunVisible = 0;
+    }
+    if (fx.ao) {
+      // Cosine-weighted directions over the hemisphere of the face.
+      const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
+      int occluded = 0;
+      for (int i = 0; i < fx.ao->samples; ++i) {
+        const uint64_t seed = (uint64_t(p) << 12 | uint64_t(i)) * 2;
+        const double r = std::sqrt(uniform(seed)), phi = 2 * M_PI * uniform(seed + 1);
+        Vec3 d{0, 0, 0};
+        d[a] = n[a] * std::sqrt(std::max(1e-12, 1 - r * r));
+        d[t1] = r * std::cos(phi), d[t2] = r * std::sin(phi);
+        const RayHit o = tracer.trace(from, d, fx.ao->radiusVoxels);
+        mine.steps += o.steps;
+        occluded += o.hit;
+      }
+      mine.aoRays += uint64_t(fx.ao->samples);
+      skyVisible = 1 - double(occluded) / fx.ao->samples;
+    }
+    Vec3 colour;
+    switch (fx.shading) {
+      case Shading::Lambert: {
+        const double direct = std::max(0.0, dot(n, light)) * sunVisible;
+        const double shade = 0.22 * skyVisible + 0.78 * direct;
+        colour = {0.86 * shade, 0.80 * shade, 0.70 * shade};
+        break;
+      }
+      case Shading::Normal:
+        colour = scale(add(n, {1, 1, 1}), 0.5 * skyVisible * (0.5 + 0.5 * sunVisible));
+        break;
+      case Shading::Depth: {
+        const double g = std::clamp(1 - (h.t - nearT) / (farT - nearT), 0.0, 1.0) * skyVisible * (0.5 + 0.5 * sunVisible);
+        colour = {g, g, g};
+        break;
+      }
+    }
+    for (size_t c = 0; c < 3; ++c) rgb[c] = float(std::clamp(colour[c], 0.0, 1.0));
+    image.depth[p] = float(h.t * transform.voxelSize);
+    for (size_t c = 0; c < 3; ++c) image.normal[p * 3 + c] = float(n[c]);
+    image.alpha[p] = 1;
+  }
+
+  const Tracer& tracer;
+  const WorldTransform& transform;
+  const Effects& fx;
+  const CameraRays& camera;
+  int width;
+  Image& image;
+  Vec3 light;
+  double nearT = 0, farT = 1;
+  std::vector<Counts> counts;
+};
+
+}  // namespace
+
 Image render(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, RenderStats* stats) {
   if (scene.width < 1 || scene.height < 1 || scene.width > 16384 || scene.height > 16384)
     throw Error(ErrorKind::Usage, "render: image size " + std::to_string(scene.width) + "x" + std::to_string(scene.height) +
@@ -240,129 +399,22 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
               std::vector<float>(pixels * 3, 0.0f), std::vector<float>(pixels, 0.0f)};
   const Box box = framingBox(tracer);
   const CameraRays camera = cameraRays(scene, transform, box);
-  const Effects& fx = scene.effects;
-  // A pixel's width per unit of distance, in voxels (directions are unit).
-  const double coneSlope = scene.lodPixels * 2 * camera.tanHalfFov / scene.height;
-  const Vec3 light = normalize(fx.light);
-  // Depth shading spans the occupied box as seen from the eye.
-  const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
-  const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
-  const double nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
-
-  // Pixels go out in square tiles: neighbouring rays visit the same nodes,
-  // which then stay in cache. Each tile's rays go out in beams of
-  // kBeam x kBeam pixels that start where their pyramid stops being empty,
-  // found on cubes about half a beam wide where the model is nearest (and,
-  // with a cone, no smaller than any cube a cone stops at, so that a beam
-  // never starts inside such a cube).
-  constexpr int kTile = 16, kBeam = 8;
-  const double pixelSlope = 2 * camera.tanHalfFov / scene.height;
-  int64_t beamCell = 1;
-  while (double(beamCell * 2) <= 0.5 * kBeam * pixelSlope * nearT && beamCell < (int64_t{1} << 20)) beamCell *= 2;
-  while (double(beamCell) < coneSlope * farT) beamCell *= 2;
-  const int tilesAcross = (scene.width + kTile - 1) / kTile;
-  const int tiles = tilesAcross * ((scene.height + kTile - 1) / kTile);
-  std::atomic<int> nextTile{0};
-  std::atomic<uint64_t> hits{0}, steps{0}, shadowRays{0}, aoRays{0}, beams{0}, emptyBeams{0};
-  auto work = [&] {
-    uint64_t myHits = 0, mySteps = 0, myShadow = 0, myAo = 0, myBeams = 0, myEmptyBeams = 0;
-    for (int tile; (tile = nextTile.fetch_add(1)) < tiles;) {
-      const int tx = tile % tilesAcross * kTile, ty = tile / tilesAcross * kTile;
-      for (int by = ty; by < std::min(ty + kTile, scene.height); by += kBeam)
-      for (int bx = tx; bx < std::min(tx + kTile, scene.width); bx += kBeam) {
-      const int bx1 = std::min(bx + kBeam, scene.width), by1 = std::min(by + kBeam, scene.height);
-      double tStart = 0;
-      if (scene.beams) {
-        // The pyramid through the beam's outer pixel edges: half a pixel
-        // wider than its rays' centres on every side.
-        const std::array<Vec3, 4> corners = {camera.directionAt(bx, by), camera.directionAt(bx1, by),
-                                             camera.directionAt(bx1, by1), camera.directionAt(bx, by1)};
-        tStart = tracer.beamStart(camera.eye, corners, beamCell);
-        ++myBeams;
-        myEmptyBeams += tStart == kNoLimit;
-      }
-      for (int y = by; y < by1; ++y)
-      for (int x = bx; x < bx1; ++x) {
-        const size_t p = size_t(y) * size_t(scene.width) + size_t(x);
-        const Vec3 dir = camera.direction(x, y);
-        const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
-        mySteps += h.steps;
-        float* rgb = &image.rgb[p * 3];
-        if (!h.hit) {
-          rgb[0] = 0.11f, rgb[1] = 0.118f, rgb[2] = 0.141f;
-          continue;
-        }
-        ++myHits;
-        const size_t a = size_t(h.axis);
-        Vec3 n{0, 0, 0};
-        n[a] = h.normalSign != 0 ? double(h.normalSign) : (dir[a] > 0 ? -1.0 : 1.0);
-        // The hit point, exactly on the face it entered.
-        Vec3 at = add(camera.eye, scale(dir, h.t));
-        if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
-        const Vec3 from = add(at, scale(n, kFaceOffset));
-        double sunVisible = 1, skyVisible = 1;
-        if (fx.shadowSun && dot(n, light) > 0) {
-          ++myShadow;
-          const RayHit s = tracer.trace(from, light);
-          mySteps += s.steps;
-          if (s.hit) sunVisible = 0;
-        }
-        if (fx.ao) {
-          // Cosine-weighted directions over the hemisphere of the face.
-          const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
-          int occluded = 0;
-          for (int i = 0; i < fx.ao->samples; ++i) {
-            const uint64_t seed = (uint64_t(p) << 12 | uint64_t(i)) * 2;
-            const double r = std::sqrt(uniform(seed)), phi = 2 * M_PI * uniform(seed + 1);
-            Vec3 d{0, 0, 0};
-            d[a] = n[a] * std::sqrt(std::max(1e-12, 1 - r * r));
-            d[t1] = r * std::cos(phi), d[t2] = r * std::sin(phi);
-            const RayHit o = tracer.trace(from, d, fx.ao->radiusVoxels);
-            mySteps += o.steps;
-            occluded += o.hit;
-          }
-          myAo += uint64_t(fx.ao->samples);
-          skyVisible = 1 - double(occluded) / fx.ao->samples;
-        }
-        Vec3 colour;
-        switch (fx.shading) {
-          case Shading::Lambert: {
-            const double direct = std::max(0.0, dot(n, light)) * sunVisible;
-            const double shade = 0.22 * skyVisible + 0.78 * direct;
-            colour = {0.86 * shade, 0.80 * shade, 0.70 * shade};
-            break;
-          }
-          case Shading::Normal:
-            colour = scale(add(n, {1, 1, 1}), 0.5 * skyVisible * (0.5 + 0.5 * sunVisible));
-            break;
-          case Shading::Depth: {
-            const double g = std::clamp(1 - (h.t - nearT) / (farT - nearT), 0.0, 1.0) * skyVisible * (0.5 + 0.5 * sunVisible);
-            colour = {g, g, g};
-            break;
-          }
-        }
-        for (size_t c = 0; c < 3; ++c) rgb[c] = float(std::clamp(colour[c], 0.0, 1.0));
-        image.depth[p] = float(h.t * transform.voxelSize);
-        for (size_t c = 0; c < 3; ++c) image.normal[p * 3 + c] = float(n[c]);
-        image.alpha[p] = 1;
-      }
-      }
-    }
-    hits += myHits, steps += mySteps, shadowRays += myShadow, aoRays += myAo, beams += myBeams, emptyBeams += myEmptyBeams;
-  };
   const int threads = scene.threads > 0 ? scene.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
+  Shader shader(tracer, transform, scene, camera, box, threads, image);
+  PrimaryStats primary;
+  tracePrimaryRays(tracer, camera, {scene.lodPixels, scene.beams, threads}, shader, &primary);
   if (stats) {
-    stats->primaryRays = pixels;
-    stats->shadowRays = shadowRays;
-    stats->aoRays = aoRays;
-    stats->beams = beams;
-    stats->emptyBeams = emptyBeams;
-    stats->hits = hits;
-    stats->steps = steps;
+    *stats = {};
+    stats->primaryRays = primary.rays;
+    stats->hits = primary.hits;
+    stats->beams = primary.beams;
+    stats->emptyBeams = primary.emptyBeams;
+    stats->steps = primary.steps;
+    for (const Shader::Counts& c : shader.counts) {
+      stats->steps += c.steps;
+      stats->shadowRays += c.shadowRays;
+      stats->aoRays += c.aoRays;
+    }
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   return image;

@@ -107,6 +107,26 @@ CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const
 
 Image render(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, RenderStats* stats = nullptr);
 
+// The primary rays alone, as render() traces them: in tiles and beams
+// (Scene::beams), on `threads` threads, each pixel's ray and hit handed to
+// the sink on the thread that traced it (`worker` in [0, threads)). The
+// benchmark traces the peers' way with this: rays and hits, no shading.
+struct PrimaryRays {
+  double lodPixels = 0;
+  bool beams = true;
+  int threads = 0;  // 0: one per core
+};
+class PixelSink {
+ public:
+  virtual ~PixelSink() = default;
+  virtual void pixel(int worker, int x, int y, const Vec3& direction, const RayHit& hit) = 0;
+};
+struct PrimaryStats {
+  uint64_t rays = 0, hits = 0, steps = 0, beams = 0, emptyBeams = 0;
+};
+void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const PrimaryRays& options, PixelSink& sink,
+                      PrimaryStats* stats = nullptr);
+
 // By the extension, through OpenImageIO: .exr gets float R, G, B, A, Z and
 // N.x, N.y, N.z; other formats 8-bit RGB. Written to a temporary name and
 // renamed, like every output.

@@ -150,7 +150,9 @@ TEST(Render, BeamsChangeNoPixelOnlyTheWorkFromAnyViewWithOrWithoutLod) {
       EXPECT_LE(beamed.steps, plain.steps) << what;
       // View 3 starts inside the grid, amid the voxels; with a wide cone the
       // beams look at cubes too coarse to be empty.
-      if (v != 3 && lod == 0) EXPECT_GT(beamed.emptyBeams, 0u) << what;
+      if (v != 3 && lod == 0) {
+        EXPECT_GT(beamed.emptyBeams, 0u) << what;
+      }
     }
 }
 

@@ -57,6 +57,27 @@ Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const S
   return best;
 }
 
+// The DAG's primary rays the peers' way: rays and hits, no shading or
+// image (render's tiles and beams, through tracePrimaryRays); best of 3.
+struct RaysOnly {
+  double seconds = INFINITY;
+  uint64_t rays = 0, hits = 0;
+};
+RaysOnly tracePrimaryOnly(const Tracer& tracer, const CameraRays& camera, int threads) {
+  struct Discard final : PixelSink {
+    void pixel(int, int, int, const Vec3&, const RayHit&) override {}
+  } discard;
+  RaysOnly best;
+  for (int i = 0; i < 3; ++i) {
+    PrimaryStats stats;
+    const auto start = std::chrono::steady_clock::now();
+    tracePrimaryRays(tracer, camera, {0, true, threads}, discard, &stats);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (seconds < best.seconds) best = {seconds, stats.rays, stats.hits};
+  }
+  return best;
+}
+
 Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
   Scene scene;
   scene.width = scene.height = o.size;
@@ -174,6 +195,8 @@ int run(const Options& o) {
         const PeerResult e = embree.tracePrimary(camera, transform, o.threads);
         if (e.seconds < embreePrimary.seconds) embreePrimary = e;
       }
+      const RaysOnly dagOnly = tracePrimaryOnly(*dagTracer, camera, o.threads);
+      const double dagRate = double(dagOnly.rays) / dagOnly.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
       const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
       std::string vdbCells = "- (needs the voxels decoded: past this machine's memory) | - |", vdbHits = "-";
@@ -186,14 +209,14 @@ int run(const Options& o) {
         }
         const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
         char cells[128];
-        std::snprintf(cells, sizeof cells, "%.1f | **%.1f×** |", vdbRate, dagRates.primary / vdbRate);
+        std::snprintf(cells, sizeof cells, "%.1f | **%.1f×** |", vdbRate, dagRate / vdbRate);
         vdbCells = cells;
         vdbHits = std::to_string(vdbPrimary.hits);
       }
       char text[512];
-      std::snprintf(text, sizeof text, "| %s | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
-                    dagRates.primary, vdbCells.c_str(), embreeRate, dagRates.primary / embreeRate, dagRates.shadow, embreeShadowRate,
-                    static_cast<unsigned long long>(dagRates.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
+      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
+                    dagRate, dagRates.primary, vdbCells.c_str(), embreeRate, dagRate / embreeRate, dagRates.shadow, embreeShadowRate,
+                    static_cast<unsigned long long>(dagOnly.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
       peerRows += text;
       std::fprintf(stderr, "%s%s", speedRows.c_str(), text);  // so far, in case a later size does not fit
     }
@@ -202,8 +225,11 @@ int run(const Options& o) {
   std::printf("Mrays/s. Primary: the shading-only frame; shadow and AO (16 samples, radius 8 voxels): the time they add to it.\n\n");
   std::printf("| scan | grid | structure | bytes traced | primary | shadow | AO |\n|---|---|---|---|---|---|---|\n%s\n", speedRows.c_str());
   std::printf("## Against OpenVDB and Embree (primary rays, same camera)\n\n");
-  std::printf("| scan | grid | DAG Mrays/s | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
-              "|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
+  std::printf("Mrays/s, all three traced the same way: camera rays and their hits, no shading or image (the DAG through\n"
+              "`tracePrimaryRays`, with its beams). \"DAG frame\" is the whole shading-only frame of the first table, for\n"
+              "comparison; shadow rays are the renderer's.\n\n");
+  std::printf("| scan | grid | DAG Mrays/s | DAG frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
+              "|---|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
   std::printf("## What each effect costs (DAG, time per frame)\n\n");
   std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s", effectRows.c_str());
   return 0;
