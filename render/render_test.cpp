@@ -112,7 +112,7 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
   }
 }
 
-TEST(Render, BeamsChangeNoPixelOnlyTheWorkFromAnyViewWithOrWithoutLod) {
+TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
   // Boxes of every size down to single voxels and one-voxel rods, some
   // touching only at edges and corners, and scattered voxels.
   std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
@@ -125,6 +125,7 @@ TEST(Render, BeamsChangeNoPixelOnlyTheWorkFromAnyViewWithOrWithoutLod) {
   }
   const Dag dag = dagOf(7, solids);
   const auto tracer = makeDagTracer(dag.view());
+  const auto copied = makeDagTracer(dag.view(), DagLayout::Tracing);
   const WorldTransform identity;
   std::vector<Scene> views = {lookAt({64, 64, 400}, {64, 64, 64}, {0, 1, 0}, 101), lookAt({300, 250, 310}, {60, 50, 70}, {0, 1, 0}, 120),
                               lookAt({-90, 20, 40}, {64, 64, 64}, {0, 0, 1}, 97), lookAt({64.5, 64.5, 64.5}, {0, 0, 0}, {0, 1, 0}, 64)};
@@ -144,6 +145,12 @@ TEST(Render, BeamsChangeNoPixelOnlyTheWorkFromAnyViewWithOrWithoutLod) {
       EXPECT_EQ(a.normal, b.normal) << what;
       EXPECT_EQ(a.alpha, b.alpha) << what;
       EXPECT_EQ(beamed.hits, plain.hits) << what;
+      // The DAG copied for tracing: the same picture, the same steps.
+      RenderStats copiedStats;
+      const Image c = render(*copied, identity, with, &copiedStats);
+      EXPECT_EQ(c.rgb, a.rgb) << what;
+      EXPECT_EQ(c.depth, a.depth) << what;
+      EXPECT_EQ(copiedStats.steps, beamed.steps) << what;
       EXPECT_GT(beamed.hits, 0u) << what;
       EXPECT_GT(beamed.beams, 0u) << what;
       EXPECT_EQ(plain.beams, 0u) << what;

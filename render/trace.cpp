@@ -65,6 +65,68 @@ class DagTree {
   const uint64_t* leaves_ = nullptr;
 };
 
+// The DAG copied for tracing (DagLayout::Tracing): an interior node is a
+// block of one u64 entry per child, the child's block index shifted over
+// its 8-bit child mask, or, a level above the bricks, the brick itself.
+// Entering a child is then one load (the .svdag needs the pointer, then the
+// child's header, then the leaf), and the blocks are in depth-first order
+// from the root, so a node's first child's block follows its own.
+class TracingDagTree {
+ public:
+  using Ref = uint64_t;  // interior: block << 8 | mask; brick levels: as BrickLevels
+  explicit TracingDagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
+    if (empty_) return;
+    levels_ = &dag;
+    placed_.resize(dag.interior.size());
+    for (size_t l = 1; l < dag.interior.size(); ++l) placed_[l].assign(dag.interior[l].size(), 0);
+    const uint64_t rootBlock = place(0, 0);
+    root_ = rootBlock << 8 | childMaskOf(dag.interior[0][0]);
+    placed_ = {};
+    levels_ = nullptr;
+    entries_.shrink_to_fit();
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const { return root_; }
+  uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? uint32_t(node & 0xff) : BrickLevels::mask(level, depth_, node); }
+  Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= depth_ - 2) return BrickLevels::child(node, octant);
+    return entries_[(node >> 8) + below(mask, octant)];
+  }
+  uint64_t bytes() const { return entries_.size() * sizeof(uint64_t); }
+
+ private:
+  // The block of the node at `word` of interior level `level`, placed the
+  // first time it is reached (then its children's, depth first).
+  uint64_t place(int level, uint32_t word) {
+    const size_t l = size_t(level);
+    if (l > 0 && placed_[l][word] != 0) return placed_[l][word] - 1;
+    const uint32_t* node = levels_->interior[l].data() + word;
+    const int count = std::popcount(childMaskOf(node[0]));
+    const uint64_t block = entries_.size();
+    if (block + 1 >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
+    if (l > 0) placed_[l][word] = uint32_t(block + 1);
+    entries_.resize(block + size_t(count));
+    for (int i = 0; i < count; ++i) {
+      const uint32_t ref = node[1 + i];
+      if (level + 1 < depth_ - 2) {
+        const uint64_t childBlock = place(level + 1, ref);
+        entries_[block + size_t(i)] = childBlock << 8 | childMaskOf(levels_->interior[l + 1][ref]);
+      } else {
+        entries_[block + size_t(i)] = levels_->leaves[ref];
+      }
+    }
+    return block;
+  }
+
+  int depth_;
+  bool empty_;
+  Ref root_ = 0;
+  std::vector<uint64_t> entries_;
+  const DagView* levels_ = nullptr;               // while building
+  std::vector<std::vector<uint32_t>> placed_;     // while building: block + 1 of the node at each word, 0: not yet
+};
+
 // Pointer-only SVO: an interior node is 8 u32 word offsets (0: no child),
 // so its mask is read from all eight.
 class PointerSvoTree {
@@ -277,7 +339,12 @@ RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const s
   return detail::traverse(DagTree(dag), wholeGrid(dag.depth), origin, direction, tMax, 0);
 }
 
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag) {
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout) {
+  if (layout == DagLayout::Tracing) {
+    TracingDagTree tree(dag);
+    const uint64_t bytes = tree.bytes();
+    return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes);
+  }
   return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag));
 }
 

@@ -76,7 +76,14 @@ class Tracer {
   virtual const VoxelBox& bounds() const = 0;
 };
 
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag);
+// InPlace traces the .svdag levels where they lie (memory-mapped: nothing
+// is copied). Tracing first copies the DAG into a layout made for the
+// traversal (about twice the bytes, a pass over the DAG to build; bytes()
+// says how many): each child's entry carries its child mask, the bricks sit
+// in their parents' entries, and nodes are in depth-first order, so entering
+// a child is one memory access instead of two or three.
+enum class DagLayout { InPlace, Tracing };
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace);
 
 // Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
 // which must outlive the tracer and be a valid encoding (decode() checks).

@@ -69,7 +69,9 @@ TEST(Trace, DiagonalRaysAndRaysFromInside) {
     // its edge after.
     const RayHit a = traceRay(view, {s - 100, 60, 200}, {1, 0, -1});
     ASSERT_EQ(a.hit, s < 76) << s;
-    if (a.hit) EXPECT_EQ(a.voxel[2], 87);
+    if (a.hit) {
+      EXPECT_EQ(a.voxel[2], 87);
+    }
     const RayHit b = traceRay(view, {s - 128, s - 128, s - 128}, {1, 1, 1});
     ASSERT_TRUE(b.hit) << s;
     EXPECT_EQ(b.voxel, (std::array<int64_t, 3>{40, 40, 40}));
@@ -126,6 +128,7 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
   std::vector<std::vector<uint8_t>> encoded;
   std::vector<std::unique_ptr<Tracer>> tracers;
   tracers.push_back(makeDagTracer(view));
+  tracers.push_back(makeDagTracer(view, DagLayout::Tracing));
   encoded.push_back(encodePointerSvo(svo));
   tracers.push_back(makeEncodedTracer(Encoding::PointerSvo, encoded.back(), 5));
   encoded.push_back(encodeMaskPointerSvo(svo));
@@ -173,8 +176,8 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
   EXPECT_GT(hits, 8000);
   // The breadth-first tracer pays for its rank index; the others trace
   // their bytes as they are.
-  EXPECT_EQ(tracers[1]->bytes(), encoded[0].size());
-  EXPECT_GT(tracers[3]->bytes(), encoded[2].size());
+  EXPECT_EQ(tracers[2]->bytes(), encoded[0].size());
+  EXPECT_GT(tracers[4]->bytes(), encoded[2].size());
 }
 
 TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
@@ -233,9 +236,14 @@ TEST(Trace, DeepGrids) {
     for (int y = 0; y < 4; ++y)
       for (int z = 0; z < 4; ++z) keys.push_back(mortonEncode({uint32_t(base + x), uint32_t(base + y), uint32_t(base + z)}));
   const Dag deep = reduceToDag(buildSvo(voxelSetFromKeys(20, keys)));
+  const auto copied = makeDagTracer(deep.view(), DagLayout::Tracing);
   for (int i = 0; i <= 8; ++i) {
-    const RayHit h = traceRay(deep.view(), {double(base) + i / 2.0, double(base) + 2, -10}, {0, 0, 1});
+    const std::array<double, 3> o = {double(base) + i / 2.0, double(base) + 2, -10};
+    const RayHit h = traceRay(deep.view(), o, {0, 0, 1});
     ASSERT_EQ(h.hit, i < 8) << i;  // x = base + 4 is the brick's far face: outside
+    const RayHit c = copied->trace(o, {0, 0, 1});
+    EXPECT_EQ(c.hit, h.hit) << i;
+    EXPECT_EQ(c.voxel, h.voxel) << i;
     if (!h.hit) continue;
     EXPECT_EQ(h.voxel[2], base);
   }

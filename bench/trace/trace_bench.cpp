@@ -145,6 +145,12 @@ int run(const Options& o) {
         speedRows += text;
       };
       row("DAG (.svdag)", dagTracer->bytes(), dagRates);
+      // The same DAG copied into the tracing layout (DagLayout::Tracing).
+      const auto copyStart = std::chrono::steady_clock::now();
+      const auto copiedTracer = makeDagTracer(dag, DagLayout::Tracing);
+      const double copySeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - copyStart).count();
+      const RayRates copiedRates = measure(*copiedTracer, transform, o);
+      row("DAG, tracing layout (copied in " + std::to_string(int(copySeconds * 1000)) + " ms)", copiedTracer->bytes(), copiedRates);
       // Primary rays only, in other ways: each from the eye (no beams), and
       // stopping at cubes one pixel wide (Scene::lodPixels).
       auto primaryRow = [&](const std::string& label, const Scene& scene) {
@@ -195,7 +201,9 @@ int run(const Options& o) {
         const PeerResult e = embree.tracePrimary(camera, transform, o.threads);
         if (e.seconds < embreePrimary.seconds) embreePrimary = e;
       }
-      const RaysOnly dagOnly = tracePrimaryOnly(*dagTracer, camera, o.threads);
+      const RaysOnly inPlaceOnly = tracePrimaryOnly(*dagTracer, camera, o.threads);
+      const RaysOnly dagOnly = tracePrimaryOnly(*copiedTracer, camera, o.threads);
+      const double inPlaceRate = double(inPlaceOnly.rays) / inPlaceOnly.seconds / 1e6;
       const double dagRate = double(dagOnly.rays) / dagOnly.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
       const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
@@ -214,8 +222,8 @@ int run(const Options& o) {
         vdbHits = std::to_string(vdbPrimary.hits);
       }
       char text[512];
-      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
-                    dagRate, dagRates.primary, vdbCells.c_str(), embreeRate, dagRate / embreeRate, dagRates.shadow, embreeShadowRate,
+      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
+                    dagRate, inPlaceRate, copiedRates.primary, vdbCells.c_str(), embreeRate, dagRate / embreeRate, copiedRates.shadow, embreeShadowRate,
                     static_cast<unsigned long long>(dagOnly.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
       peerRows += text;
       std::fprintf(stderr, "%s%s", speedRows.c_str(), text);  // so far, in case a later size does not fit
@@ -226,10 +234,11 @@ int run(const Options& o) {
   std::printf("| scan | grid | structure | bytes traced | primary | shadow | AO |\n|---|---|---|---|---|---|---|\n%s\n", speedRows.c_str());
   std::printf("## Against OpenVDB and Embree (primary rays, same camera)\n\n");
   std::printf("Mrays/s, all three traced the same way: camera rays and their hits, no shading or image (the DAG through\n"
-              "`tracePrimaryRays`, with its beams). \"DAG frame\" is the whole shading-only frame of the first table, for\n"
-              "comparison; shadow rays are the renderer's.\n\n");
-  std::printf("| scan | grid | DAG Mrays/s | DAG frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
-              "|---|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
+              "`tracePrimaryRays`, with its beams). \"DAG\" is the tracing layout, the ratios are its; \"in place\" traces the\n"
+              "memory-mapped .svdag; \"frame\" is the tracing layout's whole shading-only frame of the first table. Shadow\n"
+              "rays are the renderer's.\n\n");
+  std::printf("| scan | grid | DAG Mrays/s | in place | frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
   std::printf("## What each effect costs (DAG, time per frame)\n\n");
   std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s", effectRows.c_str());
   return 0;
