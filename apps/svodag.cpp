@@ -80,7 +80,8 @@ int runImportVdb(const std::string& in, const std::string& out, const std::strin
 
 // `in` is a .svdag file (rendered with `defaults`, framed to fit) or a scene
 // file (.json); the command line's view options are for the former only.
-int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven, int threads, bool force) {
+int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven, int threads,
+              const std::string& layout, bool force) {
   Scene scene;
   if (std::filesystem::path(in).extension() == ".json") {
     if (viewOptionsGiven)
@@ -93,7 +94,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   if (threads > 0) scene.threads = threads;
   refuseToReplace(out, force);
   const SvdagFile file = SvdagFile::open(scene.dag);
-  const auto tracer = makeDagTracer(file.contents().dag);
+  const auto tracer = makeDagTracer(file.contents().dag, layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   writeImage(image, out);
@@ -240,6 +241,7 @@ int main(int argc, char** argv) {
   importCmd->add_flag("-f,--force", force, "replace the output if it exists");
   Scene renderDefaults;
   int renderThreads = 0;
+  std::string renderLayout = "in-place";
   auto* renderCmd = app.add_subcommand("render", "a picture of a .svdag file (framed to fit) or of a scene file (.json): camera, size, shading, shadows, ambient occlusion");
   renderCmd->add_option("input", in, "the .svdag file, or a scene .json (docs/rendering.md)")->required();
   renderCmd->add_option("-o,--output", out, "the image (.png for people; .exr with depth and normal channels; any OpenImageIO format)")->required();
@@ -250,6 +252,10 @@ int main(int argc, char** argv) {
   auto* lodOpt = renderCmd->add_option("--lod", renderDefaults.lodPixels,
                                        "stop primary rays at cubes no wider than this many pixels (default 0: every ray to its voxel)");
   renderCmd->add_option("-t,--threads", renderThreads, "threads (default: one per core)");
+  renderCmd->add_option("--layout", renderLayout,
+                        "in-place: trace the file where it lies (default); tracing: copy the DAG into the traversal's layout first "
+                        "(faster rays, about 1.6 times the DAG's bytes in memory)")
+      ->check(CLI::IsMember({"in-place", "tracing"}));
   renderCmd->add_flag("-f,--force", force, "replace the output if it exists");
   auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
   convertCmd->add_option("input", in, "the mesh")->required();
@@ -315,7 +321,7 @@ int main(int argc, char** argv) {
     if (*exportCmd) return runExportVdb(in, out, force);
     if (*renderCmd)
       return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() + lodOpt->count() > 0,
-                       renderThreads, force);
+                       renderThreads, renderLayout, force);
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {
       refuseToReplace(out, force);

@@ -38,6 +38,7 @@
 // are never asked for a plane time).
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -195,17 +196,23 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     }
     // Past the empty child: through the exit plane met first (ties: the
     // lowest axis first, so every step is to a face neighbour).
-    const int exitAxis = exit[0] <= exit[1] && exit[0] <= exit[2] ? 0 : exit[1] <= exit[2] ? 1 : 2;
+    int exitAxis = exit[1] < exit[0] ? 1 : 0;  // written to compile without branches
+    exitAxis = exit[2] < exit[size_t(exitAxis)] ? 2 : exitAxis;
     const double tNext = exit[size_t(exitAxis)];
     if (!(tNext <= tMax)) return out;  // beyond the limit (or nowhere: no axis moves)
     t = std::max(t, tNext);
     axis = exitAxis;
     starting = false;
     // Up while the plane is also the face of the node: the same plane is
-    // the node's nearest exit too (its other exits are no nearer).
-    while (octant >> exitAxis & 1) {
-      if (level == 0) return out;  // out of the grid
-      --level;
+    // the node's nearest exit too (its other exits are no nearer). That is
+    // up to the node whose mid-plane it is: the one whose children are as
+    // wide as the highest bit in which the child's and the next cell's
+    // (mirrored) coordinates differ.
+    if (octant >> exitAxis & 1) {
+      const int64_t from = f.corner[size_t(exitAxis)] + half;  // the child's low face
+      const int64_t to = from + half;                           // the next cell's
+      if (to >= gridSize) return out;                           // out of the grid
+      level = depth - 1 - (63 - std::countl_zero(uint64_t(from ^ to)));
       octant = stack[size_t(level)].octant;
     }
     octant ^= 1 << exitAxis;
