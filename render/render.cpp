@@ -270,10 +270,12 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
             ++myBeams;
             myEmptyBeams += tStart == kNoLimit;
           }
+          const RayHit miss;
           for (int y = by; y < by1; ++y)
             for (int x = bx; x < bx1; ++x) {
               const Vec3 dir = camera.direction(x, y);
-              const RayHit h = tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
+              // An empty beam's rays all miss: not even set up.
+              const RayHit h = tStart == kNoLimit ? miss : tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
               mySteps += h.steps;
               myHits += h.hit;
               sink.pixel(worker, x, y, dir, h);
