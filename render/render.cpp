@@ -8,8 +8,10 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -245,9 +247,12 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
   const double nearT = std::max(0.0, centreDistance - boxRadius), farT = centreDistance + boxRadius;
   const double pixelSlope = 2 * camera.tanHalfFov / camera.height;
   const double coneSlope = options.lodPixels * pixelSlope;
+  // Cells no larger than the grid (larger ones gain nothing), which also
+  // ends both loops for any eye, however far or infinite.
+  const int64_t gridSize = int64_t{1} << tracer.depth();
   int64_t beamCell = 1;
-  while (double(beamCell * 2) <= 0.5 * kBeam * pixelSlope * nearT && beamCell < (int64_t{1} << 20)) beamCell *= 2;
-  while (double(beamCell) < coneSlope * farT) beamCell *= 2;
+  while (beamCell < gridSize && double(beamCell * 2) <= 0.5 * kBeam * pixelSlope * nearT) beamCell *= 2;
+  while (beamCell < gridSize && !(double(beamCell) >= coneSlope * farT)) beamCell *= 2;
   const int tilesAcross = (camera.width + kTile - 1) / kTile;
   const int tiles = tilesAcross * ((camera.height + kTile - 1) / kTile);
   const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
@@ -284,10 +289,24 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
     }
     hits += myHits, steps += mySteps, beams += myBeams, emptyBeams += myEmptyBeams;
   };
+  // The first exception a sink throws is rethrown once every thread has
+  // stopped (the others stop taking tiles).
+  std::exception_ptr failure;
+  std::mutex failureLock;
+  auto guarded = [&](int worker) {
+    try {
+      work(worker);
+    } catch (...) {
+      std::lock_guard lock(failureLock);
+      if (!failure) failure = std::current_exception();
+      nextTile = tiles;
+    }
+  };
   std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(work, i);
-  work(0);
+  for (int i = 1; i < threads; ++i) pool.emplace_back(guarded, i);
+  guarded(0);
   for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
   if (stats) {
     stats->rays = uint64_t(camera.width) * uint64_t(camera.height);
     stats->hits = hits;

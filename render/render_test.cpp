@@ -163,6 +163,36 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
     }
 }
 
+TEST(Render, FarCamerasAndWideConesStillFinish) {
+  // The beams' cells grow with the cone and the distance, up to the grid.
+  const Dag dag = dagOf(6, {{{16, 16, 16}, {48, 48, 48}}});
+  const auto tracer = makeDagTracer(dag.view());
+  const WorldTransform identity;
+  for (const double distance : {1e6, 1e22, 1e300}) {
+    Scene scene = lookAt({distance, 0, 0}, {32, 32, 32}, {0, 1, 0}, 3);
+    scene.height = 1;
+    scene.camera.fovDegrees = 170;
+    scene.lodPixels = 64;
+    RenderStats stats;
+    const Image image = render(*tracer, identity, scene, &stats);
+    EXPECT_EQ(stats.primaryRays, 3u) << distance;
+    for (const float d : image.depth) EXPECT_FALSE(std::isnan(d)) << distance;
+  }
+}
+
+TEST(Render, ASinkThatThrowsStopsThePrimaryRaysOnEveryThread) {
+  const Dag dag = dagOf(6, {{{16, 16, 16}, {48, 48, 48}}});
+  const auto tracer = makeDagTracer(dag.view());
+  const Scene scene = lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 64);
+  const CameraRays camera = cameraRays(scene, WorldTransform{}, framingBox(*tracer));
+  struct Throwing final : PixelSink {
+    void pixel(int, int x, int y, const Vec3&, const RayHit&) override {
+      if (x == 40 && y == 40) throw Error(ErrorKind::Internal, "sink failed");
+    }
+  } sink;
+  for (int threads : {1, 2, 4}) EXPECT_THROW(tracePrimaryRays(*tracer, camera, {0, true, threads}, sink), Error) << threads;
+}
+
 TEST(Render, ShadowsFallWhereTheSunIsBlockedAndOnlyWhenAskedFor) {
   // A floor slab with a tower on it; the sun low in +x casts the tower's
   // shadow towards -x. Seen from above, every floor pixel is checked.

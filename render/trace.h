@@ -57,7 +57,9 @@ class Tracer {
   // pixel's footprint): it stops at the first non-empty cube no wider than
   // the cone there, instead of going down to the voxel. 0: exact voxels.
   // With tMin > 0 the ray starts at that distance: the hits are the same
-  // as from 0 when tMin is a beamStart bound for a pyramid holding the ray.
+  // as from 0 when tMin is a beamStart bound for a pyramid holding the ray
+  // (with a cone, one found on cubes no smaller than any the cone can stop
+  // at: coneSlope times the farthest hit).
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
                        double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
   // A distance from `origin` within which no set voxel lies in the pyramid

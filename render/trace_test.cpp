@@ -227,6 +227,35 @@ TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
   EXPECT_EQ(start.voxel, (std::array<int64_t, 3>{4, 3, 2}));
 }
 
+TEST(Trace, AStartThatLandsInAVoxelIsTracedAgainFromTheOrigin) {
+  // tMin promises that no voxel is nearer; one that lands inside a voxel
+  // (what rounding could do to a grazing ray) gets the hit from the start.
+  std::vector<uint64_t> keys;
+  for (uint32_t x = 8; x < 16; ++x)
+    for (uint32_t y = 8; y < 16; ++y)
+      for (uint32_t z = 8; z < 16; ++z) keys.push_back(mortonEncode({x, y, z}));
+  std::sort(keys.begin(), keys.end());
+  const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(5, keys)));
+  const auto tracer = makeDagTracer(dag.view());
+  const RayHit exact = tracer->trace({12.5, 12.5, -3}, {0, 0, 1});
+  const RayHit late = tracer->trace({12.5, 12.5, -3}, {0, 0, 1}, kNoLimit, 0, 14.2);  // inside the block
+  ASSERT_TRUE(exact.hit);
+  EXPECT_EQ(exact.t, 11);
+  EXPECT_EQ(late.hit, exact.hit);
+  EXPECT_EQ(late.t, exact.t);
+  EXPECT_EQ(late.voxel, exact.voxel);
+  EXPECT_EQ(late.normalSign, exact.normalSign);
+}
+
+TEST(Trace, NonFiniteRaysMiss) {
+  const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(3, {0, 1, 2, 3})));
+  const double nan = std::nan(""), inf = INFINITY;
+  EXPECT_FALSE(traceRay(dag.view(), {nan, 0.5, -4}, {0, 0, 1}).hit);
+  EXPECT_FALSE(traceRay(dag.view(), {0.5, 0.5, -4}, {nan, 0, 1}).hit);
+  EXPECT_FALSE(traceRay(dag.view(), {0.5, 0.5, -inf}, {0, 0, 1}).hit);
+  EXPECT_TRUE(traceRay(dag.view(), {0.5, 0.5, -4}, {0, 0, 1}).hit);
+}
+
 TEST(Trace, DeepGrids) {
   // Depth 20: a single 4^3 brick deep in a 2^20 grid, found by every ray
   // aimed at its face.

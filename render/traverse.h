@@ -80,6 +80,8 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
   std::array<double, 3> mo, inv{};
   std::array<bool, 3> moving;
   std::array<int64_t, 3> lo, hi;
+  for (int a = 0; a < 3; ++a)
+    if (!std::isfinite(o[a]) || !std::isfinite(d[a])) return out;  // no ray
   for (int a = 0; a < 3; ++a) {
     // A component too small to invert (subnormal) counts as zero: the ray
     // is parallel to those planes for as far as a double can tell.
@@ -112,7 +114,8 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     if (t0 > t) t = t0, axis = a;
     tExit = std::min(tExit, t1);
   }
-  if (tMin > t) t = tMin, axis = -1;
+  const bool skipped = tMin > t;  // starting past where the ray enters the box
+  if (skipped) t = tMin, axis = -1;
   if (!(t <= tExit) || t > tMax) return out;
 
   // A node on the path: its mask, the octant being visited, its corner, and
@@ -175,6 +178,10 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
       for (int a = 0; a < 3; ++a) childCorner[a] = f.corner[a] + (octant >> a & 1) * half;
       // A voxel, or (with a cone) a non-empty cube no wider than the cone.
       if (level == depth - 1 || double(half) <= coneSlope * t) {
+        // A hit before any plane is crossed from tMin means tMin was no
+        // bound for this ray after all (rounding of its plane times, for a
+        // ray grazing the nearest cube): trace it again from the start.
+        if (skipped && axis < 0) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
         out.hit = true;
         out.t = t;
         out.cubeSize = half;
@@ -229,9 +236,12 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
 //
 // Rigour: a cube is dropped only when all of it lies outside one of the
 // pyramid's side planes by more than a margin far above the rounding of the
-// plane test, and the distance is rounded down by a relative 1e-9; the
-// caller widens the pyramid by half a pixel, far more than the rounding of
-// its rays' directions.
+// plane test, and the distance is rounded down (relative 1e-7 and 1e-3
+// voxel); the caller widens the pyramid by half a pixel, far more than the
+// rounding of its rays' directions. Should a ray's computed plane times
+// still put a voxel before the bound (a ray grazing the nearest cube's edge
+// at a pathological angle), traverse() sees it hit at its very start and
+// traces that ray again from 0.
 template <class Tree>
 double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
                  const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize) {
@@ -270,7 +280,9 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
       const double gap = std::max({below, above, 0.0});
       sum += gap * gap;
     }
-    return std::sqrt(sum) * (1 - 1e-9);
+    // Rounded down by far more than the rounding of the traversal's plane
+    // times (a few ulps of the coordinates, divided by the direction).
+    return std::max(0.0, std::sqrt(sum) * (1 - 1e-7) - 1e-3);
   };
   struct Node {
     Ref ref;
