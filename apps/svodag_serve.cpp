@@ -62,6 +62,7 @@ int main(int argc, char** argv) {
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
   app.add_option("--threads", server.threads, "HTTP threads (default 2)");
+  app.add_option("--max-previews", server.maxPreviewFiles, "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
   app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
   CLI11_PARSE(app, argc, argv);
   try {

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <cstring>
 #include <ctime>
@@ -460,6 +461,36 @@ struct Server::State {
 
   // --- previews ------------------------------------------------------------------
 
+  // Keeps the cache within its limits (any client can ask for new
+  // parameters): the oldest pictures go first, never the one just written.
+  // Runs under previewMutex, the only writer.
+  void prunePreviews(const std::string& dir, const std::string& keep) {
+    struct Cached {
+      std::filesystem::file_time_type written;
+      uint64_t bytes;
+      std::string path;
+    };
+    std::vector<Cached> cached;
+    uint64_t total = 0;
+    std::error_code error;
+    for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
+      std::error_code e;
+      if (!entry.is_regular_file(e)) continue;
+      const uint64_t bytes = entry.file_size(e);
+      if (e) continue;
+      cached.push_back({entry.last_write_time(e), bytes, entry.path().string()});
+      total += bytes;
+    }
+    std::sort(cached.begin(), cached.end(), [](const Cached& a, const Cached& b) { return a.written < b.written; });
+    size_t count = cached.size();
+    for (const Cached& old : cached) {
+      if (count <= size_t(std::max(1, config.maxPreviewFiles)) && total <= config.maxPreviewBytes) break;
+      if (old.path == keep) continue;
+      std::error_code e;
+      if (std::filesystem::remove(old.path, e)) --count, total -= old.bytes;
+    }
+  }
+
   MHD_Result preview(MHD_Connection* c, Request& req, const DagInfo& dag) {
     int width = 512, height = 512;
     double azimuth = 35, elevation = 20;
@@ -516,6 +547,7 @@ struct Server::State {
           scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
           scene.threads = 1;
           writeImage(render(*tracer, file.contents().transform, scene), path);
+          prunePreviews(dir, path);
         } catch (const Error& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
         }
@@ -523,6 +555,8 @@ struct Server::State {
     }
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
     struct stat st;
+    if (fd < 0 && errno == ENOENT)  // pruned since it was looked for
+      return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the preview was just evicted; try again", {{"Retry-After", "1"}});
     if (fd < 0 || ::fstat(fd, &st) != 0) {
       if (fd >= 0) ::close(fd);
       return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: cannot read the cached picture");

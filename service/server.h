@@ -23,6 +23,10 @@ struct ServerConfig {
   size_t maxRequestHeaderBytes = 16384;
   int threads = 2;
   int maxPreviewPixels = 2048 * 2048;
+  // Cached previews kept on disk (ROOT/.svodag-serve/previews); past either
+  // limit the least recently written go first.
+  int maxPreviewFiles = 256;
+  uint64_t maxPreviewBytes = uint64_t{256} << 20;
 };
 
 class Server {

@@ -42,7 +42,7 @@ start_server() { # NO_TOKEN=1: without --token-file
   local token=(--token-file "$work/token")
   [ "${NO_TOKEN:-}" = 1 ] && token=()
   # A process group of its own, as a service manager or a terminal gives it.
-  setsid "$serve" --root "$root" --inputs "$inputs" --port 0 "${token[@]}" --max-upload 2M --timeout 2 \
+  setsid "$serve" --root "$root" --inputs "$inputs" --port 0 "${token[@]}" --max-upload 2M --timeout 2 --max-previews 2 \
     --build-threads 1 "$@" >"$work/serve.out" 2>"$work/serve.err" &
   pid=$!
   for _ in $(seq 100); do
@@ -237,6 +237,11 @@ expect 200 GET "/v1/dags/bunny/preview.png?width=64&height=48&azimuth=10&elevati
 [ "$(ls "$root/.svodag-serve/previews" | wc -l)" = 1 ] || fail "preview not cached"
 expect 200 GET "/v1/dags/bunny/preview.png?width=64&height=48&azimuth=10&elevation=30"
 [ "$(ls "$root/.svodag-serve/previews" | wc -l)" = 1 ] || fail "preview cached twice"
+# The cache keeps at most --max-previews pictures, the newest.
+expect 200 GET "/v1/dags/bunny/preview.png?width=32&height=32&azimuth=20"
+expect 200 GET "/v1/dags/bunny/preview.png?width=32&height=32&azimuth=30"
+[ "$(ls "$root/.svodag-serve/previews" | wc -l)" = 2 ] || fail "preview cache not pruned to 2: $(ls "$root/.svodag-serve/previews")"
+ls "$root/.svodag-serve/previews" | grep -q -- '-32x32-30-20.png$' || fail "the newest preview was evicted"
 expect 400 GET "/v1/dags/bunny/preview.png?width=0"
 expect 400 GET "/v1/dags/bunny/preview.png?zoom=2"
 
