@@ -80,59 +80,72 @@ OpenFile::~OpenFile() {
 
 Catalog::Catalog(std::string root) : root_(std::move(root)) {}
 
-std::optional<DagInfo> Catalog::lookupLocked(const std::string& id, std::string* error) {
+std::optional<DagInfo> Catalog::lookup(const std::string& id, std::string* error) {
   if (!isValidId(id)) {
     if (error) *error = "not a valid id";
     return std::nullopt;
   }
   const auto now = std::chrono::steady_clock::now();
-  if (auto it = cache_.find(id); it != cache_.end() && it->second.info && now - it->second.checked < kRecheck) return it->second.info;
+  {
+    std::lock_guard lock(mutex_);
+    if (auto it = cache_.find(id); it != cache_.end() && it->second.info && now - it->second.checked < kRecheck) return it->second.info;
+  }
   const std::string path = root_ + "/" + id + kExtension;
   struct stat st;
   // lstat: a symlink is not followed, so nothing outside the root is served.
   if (::lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) {
+    std::lock_guard lock(mutex_);
     cache_.erase(id);
     if (error) *error = "no such DAG";
     return std::nullopt;
   }
   const int64_t mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
-  Cached& cached = cache_[id];
-  if (cached.inode != uint64_t(st.st_ino) || cached.bytes != uint64_t(st.st_size) || cached.mtimeNs != mtimeNs) {
-    cached = {uint64_t(st.st_ino), uint64_t(st.st_size), mtimeNs, now, std::nullopt, ""};
-    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
-    struct stat opened;
-    if (fd < 0 || ::fstat(fd, &opened) != 0) {
-      if (fd >= 0) ::close(fd);
-      cache_.erase(id);
-      if (error) *error = "no such DAG";
-      return std::nullopt;
-    }
-    auto file = std::make_shared<const OpenFile>(fd);
-    try {
-      cached.info = describe(id, path, opened, fd);
-      cached.info->file = std::move(file);
-      cached.inode = uint64_t(opened.st_ino), cached.bytes = uint64_t(opened.st_size);
-      cached.mtimeNs = int64_t(opened.st_mtim.tv_sec) * 1000000000 + opened.st_mtim.tv_nsec;
-    } catch (const Error& e) {
-      if (e.kind() != ErrorKind::Format) {
-        // Out of descriptors, a failed mapping: not the file's fault. Not
-        // remembered: the next request tries again.
-        cache_.erase(id);
-        if (error) *error = e.what();
-        return std::nullopt;
+  {
+    // The same file as when it was validated: nothing to read again.
+    std::lock_guard lock(mutex_);
+    if (auto it = cache_.find(id); it != cache_.end()) {
+      Cached& cached = it->second;
+      if (cached.inode == uint64_t(st.st_ino) && cached.bytes == uint64_t(st.st_size) && cached.mtimeNs == mtimeNs) {
+        cached.checked = now;
+        if (!cached.info && error) *error = cached.error;
+        return cached.info;
       }
-      cached.error = e.what();
     }
   }
-  cached.checked = now;
+  // A new or changed file: validated in full without the lock (a large DAG
+  // takes seconds, and requests for the others go on meanwhile). Two
+  // requests may validate the same file at once; both find the same.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+  struct stat opened;
+  if (fd < 0 || ::fstat(fd, &opened) != 0) {
+    if (fd >= 0) ::close(fd);
+    std::lock_guard lock(mutex_);
+    cache_.erase(id);
+    if (error) *error = "no such DAG";
+    return std::nullopt;
+  }
+  auto file = std::make_shared<const OpenFile>(fd);
+  Cached fresh{uint64_t(opened.st_ino), uint64_t(opened.st_size),
+               int64_t(opened.st_mtim.tv_sec) * 1000000000 + opened.st_mtim.tv_nsec, now, std::nullopt, ""};
+  try {
+    fresh.info = describe(id, path, opened, fd);
+    fresh.info->file = std::move(file);
+  } catch (const Error& e) {
+    if (e.kind() != ErrorKind::Format) {
+      // Out of descriptors, a failed mapping: not the file's fault. Not
+      // remembered: the next request tries again.
+      if (error) *error = e.what();
+      return std::nullopt;
+    }
+    fresh.error = e.what();
+  }
+  std::lock_guard lock(mutex_);
+  Cached& cached = cache_[id] = std::move(fresh);
   if (!cached.info && error) *error = cached.error;
   return cached.info;
 }
 
-std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) {
-  std::lock_guard lock(mutex_);
-  return lookupLocked(id, error);
-}
+std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) { return lookup(id, error); }
 
 std::vector<DagInfo> Catalog::list() {
   std::vector<std::string> ids;
@@ -145,13 +158,15 @@ std::vector<DagInfo> Catalog::list() {
     ::closedir(dir);
   }
   std::sort(ids.begin(), ids.end());
+  {
+    // Files gone from the root: let go of their descriptors (and disk space).
+    std::lock_guard lock(mutex_);
+    for (auto it = cache_.begin(); it != cache_.end();)
+      it = std::binary_search(ids.begin(), ids.end(), it->first) ? std::next(it) : cache_.erase(it);
+  }
   std::vector<DagInfo> out;
-  std::lock_guard lock(mutex_);
-  // Files gone from the root: let go of their descriptors (and disk space).
-  for (auto it = cache_.begin(); it != cache_.end();)
-    it = std::binary_search(ids.begin(), ids.end(), it->first) ? std::next(it) : cache_.erase(it);
   for (const std::string& id : ids)
-    if (auto info = lookupLocked(id, nullptr)) out.push_back(std::move(*info));
+    if (auto info = lookup(id, nullptr)) out.push_back(std::move(*info));
   return out;
 }
 

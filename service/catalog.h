@@ -63,7 +63,8 @@ class Catalog {
     std::optional<DagInfo> info;
     std::string error;
   };
-  std::optional<DagInfo> lookupLocked(const std::string& id, std::string* error);
+  // Takes mutex_ only around the cache, never while a file is validated.
+  std::optional<DagInfo> lookup(const std::string& id, std::string* error);
 
   std::string root_;
   std::mutex mutex_;
