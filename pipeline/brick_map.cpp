@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <bit>
 
-#include "pipeline/parallel.h"
+#include "core/parallel.h"
 
 namespace svodag {
 

@@ -30,7 +30,7 @@
 #include "formats/svdag.h"
 #include "formats/vdb.h"
 #include "pipeline/merge.h"
-#include "pipeline/parallel.h"
+#include "core/parallel.h"
 #include "pipeline/partition.h"
 #include "pipeline/progress.h"
 #include "pipeline/reduce.h"

@@ -14,7 +14,7 @@
 
 #include "core/error.h"
 #include "formats/file_io.h"
-#include "pipeline/parallel.h"
+#include "core/parallel.h"
 
 namespace svodag {
 

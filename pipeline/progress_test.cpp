@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "core/error.h"
-#include "pipeline/parallel.h"
+#include "core/parallel.h"
 
 namespace svodag {
 

@@ -10,7 +10,7 @@
 
 #include "core/error.h"
 #include "pipeline/exact_predicates.h"
-#include "pipeline/parallel.h"
+#include "core/parallel.h"
 
 namespace svodag {
 

@@ -8,15 +8,14 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <exception>
 #include <filesystem>
 #include <fstream>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "formats/file_io.h"
 
 namespace svodag {
@@ -291,22 +290,14 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
   };
   // The first exception a sink throws is rethrown once every thread has
   // stopped (the others stop taking tiles).
-  std::exception_ptr failure;
-  std::mutex failureLock;
-  auto guarded = [&](int worker) {
+  onThreads(threads, [&](int worker) {
     try {
       work(worker);
     } catch (...) {
-      std::lock_guard lock(failureLock);
-      if (!failure) failure = std::current_exception();
       nextTile = tiles;
+      throw;
     }
-  };
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(guarded, i);
-  guarded(0);
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
+  });
   if (stats) {
     stats->rays = uint64_t(camera.width) * uint64_t(camera.height);
     stats->hits = hits;
