@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include "core/error.h"
 #include "core/parallel.h"
@@ -231,6 +232,18 @@ constexpr double kFaceOffset = 1e-4;
 
 }  // namespace
 
+namespace {
+
+// Bounds on the distance from `eye` to any point of the box (through the
+// sphere around it): near is 0 when the eye is inside.
+std::pair<double, double> distancesTo(const Box& box, const Vec3& eye) {
+  const double radius = 0.5 * length(sub(box.hi, box.lo));
+  const double centre = length(sub(scale(add(box.lo, box.hi), 0.5), eye));
+  return {std::max(0.0, centre - radius), centre + radius};
+}
+
+}  // namespace
+
 void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const PrimaryRays& options, PixelSink& sink,
                       PrimaryStats* stats) {
   // Pixels go out in square tiles: neighbouring rays visit the same nodes,
@@ -241,9 +254,7 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
   // never starts inside such a cube).
   constexpr int kTile = 16, kBeam = 8;
   const Box box = framingBox(tracer);
-  const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
-  const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
-  const double nearT = std::max(0.0, centreDistance - boxRadius), farT = centreDistance + boxRadius;
+  const auto [nearT, farT] = distancesTo(box, camera.eye);
   const double pixelSlope = 2 * camera.tanHalfFov / camera.height;
   const double coneSlope = options.lodPixels * pixelSlope;
   // Cells no larger than the grid (larger ones gain nothing), which also
@@ -321,9 +332,8 @@ class Shader final : public PixelSink {
       : tracer(tracer), transform(transform), fx(scene.effects), camera(camera), width(scene.width), image(image),
         light(normalize(scene.effects.light)), counts(size_t(threads)) {
     // Depth shading spans the occupied box as seen from the eye.
-    const double boxRadius = 0.5 * length(sub(box.hi, box.lo));
-    const double centreDistance = length(sub(scale(add(box.lo, box.hi), 0.5), camera.eye));
-    nearT = std::max(0.0, centreDistance - boxRadius), farT = std::max(nearT + 1, centreDistance + boxRadius);
+    std::tie(nearT, farT) = distancesTo(box, camera.eye);
+    farT = std::max(nearT + 1, farT);
   }
 
   void pixel(int worker, int x, int y, const Vec3& dir, const RayHit& h) override {
