@@ -387,14 +387,20 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     // column inside is still decided by the rigorous test.
     int64_t pbFirst = loop.lo[b], pbLast = loop.hi[b];
     int64_t insideFirst = 1, insideLast = 0;  // columns [insideFirst, insideLast] lie inside the projection
-    if (!exactOnly && !tests.columnAlways) {
-      double lo = double(pbFirst) - 1, hi = double(pbLast) + 1;
+    // Narrows [lo, hi] to the columns of this row where every edge function
+    // colA pa + colB pb + k + errorSign * colError is >= 0 (> 0 with
+    // `strict`), as far as the division can tell.
+    auto narrow = [&](const double k[3], double errorSign, bool strict, double& lo, double& hi) {
       for (int i = 0; i < 3; ++i) {
-        const double constant = tests.colA[i] * double(pa) + tests.colK[i] + tests.colError[i];
+        const double constant = tests.colA[i] * double(pa) + k[i] + errorSign * tests.colError[i];
         if (tests.colB[i] > 0) lo = std::max(lo, -constant / tests.colB[i]);
         else if (tests.colB[i] < 0) hi = std::min(hi, -constant / tests.colB[i]);
-        else if (constant < 0) lo = hi + 1;  // the whole row is out
+        else if (strict ? !(constant > 0) : constant < 0) lo = hi + 1;  // the whole row fails
       }
+    };
+    if (!exactOnly && !tests.columnAlways) {
+      double lo = double(pbFirst) - 1, hi = double(pbLast) + 1;
+      narrow(tests.colK, 1, false, lo, hi);
       if (!(lo <= hi)) continue;
       pbFirst = std::max<int64_t>(pbFirst, int64_t(std::floor(lo)));
       pbLast = std::min<int64_t>(pbLast, int64_t(std::ceil(hi)));
@@ -403,12 +409,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       // linearity, every column between them does); an end that fails moves
       // one column inward once.
       double insideLo = lo, insideHi = hi;
-      for (int i = 0; i < 3; ++i) {
-        const double constant = tests.colA[i] * double(pa) + tests.colInsideK[i] - tests.colError[i];
-        if (tests.colB[i] > 0) insideLo = std::max(insideLo, -constant / tests.colB[i]);
-        else if (tests.colB[i] < 0) insideHi = std::min(insideHi, -constant / tests.colB[i]);
-        else if (!(constant > 0)) insideLo = insideHi + 1;
-      }
+      narrow(tests.colInsideK, -1, true, insideLo, insideHi);
       if (insideLo <= insideHi) {
         insideFirst = std::max<int64_t>(pbFirst, int64_t(std::ceil(insideLo)));
         insideLast = std::min<int64_t>(pbLast, int64_t(std::floor(insideHi)));

@@ -76,13 +76,29 @@ class TracingDagTree {
   using Ref = uint64_t;  // interior: block << 8 | mask; brick levels: as BrickLevels
   explicit TracingDagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
     if (empty_) return;
-    levels_ = &dag;
-    placed_.resize(dag.interior.size());
-    for (size_t l = 1; l < dag.interior.size(); ++l) placed_[l].assign(dag.interior[l].size(), 0);
-    const uint64_t rootBlock = place(0, 0);
-    root_ = rootBlock << 8 | childMaskOf(dag.interior[0][0]);
-    placed_ = {};
-    levels_ = nullptr;
+    // placed[l][w]: block + 1 of the node at word w of interior level l
+    // (0: not placed yet). Each node is placed the first time it is reached,
+    // then its children, depth first.
+    std::vector<std::vector<uint32_t>> placed(dag.interior.size());
+    for (size_t l = 1; l < dag.interior.size(); ++l) placed[l].assign(dag.interior[l].size(), 0);
+    auto place = [&](auto& self, int level, uint32_t word) -> uint64_t {
+      const size_t l = size_t(level);
+      if (l > 0 && placed[l][word] != 0) return placed[l][word] - 1;
+      const uint32_t* node = dag.interior[l].data() + word;
+      const int count = std::popcount(childMaskOf(node[0]));
+      const uint64_t block = entries_.size();
+      if (block + 1 >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
+      if (l > 0) placed[l][word] = uint32_t(block + 1);
+      entries_.resize(block + size_t(count));
+      for (int i = 0; i < count; ++i) {
+        const uint32_t ref = node[1 + i];
+        entries_[block + size_t(i)] = level + 1 < depth_ - 2
+                                          ? self(self, level + 1, ref) << 8 | childMaskOf(dag.interior[l + 1][ref])
+                                          : dag.leaves[ref];
+      }
+      return block;
+    };
+    root_ = place(place, 0, 0) << 8 | childMaskOf(dag.interior[0][0]);
     entries_.shrink_to_fit();
   }
   int depth() const { return depth_; }
@@ -96,35 +112,10 @@ class TracingDagTree {
   uint64_t bytes() const { return entries_.size() * sizeof(uint64_t); }
 
  private:
-  // The block of the node at `word` of interior level `level`, placed the
-  // first time it is reached (then its children's, depth first).
-  uint64_t place(int level, uint32_t word) {
-    const size_t l = size_t(level);
-    if (l > 0 && placed_[l][word] != 0) return placed_[l][word] - 1;
-    const uint32_t* node = levels_->interior[l].data() + word;
-    const int count = std::popcount(childMaskOf(node[0]));
-    const uint64_t block = entries_.size();
-    if (block + 1 >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
-    if (l > 0) placed_[l][word] = uint32_t(block + 1);
-    entries_.resize(block + size_t(count));
-    for (int i = 0; i < count; ++i) {
-      const uint32_t ref = node[1 + i];
-      if (level + 1 < depth_ - 2) {
-        const uint64_t childBlock = place(level + 1, ref);
-        entries_[block + size_t(i)] = childBlock << 8 | childMaskOf(levels_->interior[l + 1][ref]);
-      } else {
-        entries_[block + size_t(i)] = levels_->leaves[ref];
-      }
-    }
-    return block;
-  }
-
   int depth_;
   bool empty_;
   Ref root_ = 0;
   std::vector<uint64_t> entries_;
-  const DagView* levels_ = nullptr;               // while building
-  std::vector<std::vector<uint32_t>> placed_;     // while building: block + 1 of the node at each word, 0: not yet
 };
 
 // Pointer-only SVO: an interior node is 8 u32 word offsets (0: no child),

@@ -309,10 +309,7 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
       if (!(mask >> octant & 1)) continue;
       std::array<int64_t, 3> c;
       for (int a = 0; a < 3; ++a) c[size_t(a)] = node.corner[size_t(a)] + (octant >> a & 1) * half;
-      bool inBounds = true;
-      for (int a = 0; a < 3; ++a)
-        inBounds &= c[size_t(a)] < bounds.hi[size_t(a)] && c[size_t(a)] + half > bounds.lo[size_t(a)];
-      if (!inBounds || outside(c, half)) continue;
+      if (outside(c, half)) continue;
       const double dist = distance(c, half);
       if (dist >= best) continue;
       if (half <= cellSize || node.level + 1 == depth) {

@@ -80,7 +80,7 @@ OpenFile::~OpenFile() {
 
 Catalog::Catalog(std::string root) : root_(std::move(root)) {}
 
-std::optional<DagInfo> Catalog::lookup(const std::string& id, std::string* error) {
+std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) {
   if (!isValidId(id)) {
     if (error) *error = "not a valid id";
     return std::nullopt;
@@ -145,8 +145,6 @@ std::optional<DagInfo> Catalog::lookup(const std::string& id, std::string* error
   return cached.info;
 }
 
-std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) { return lookup(id, error); }
-
 std::vector<DagInfo> Catalog::list() {
   std::vector<std::string> ids;
   if (DIR* dir = ::opendir(root_.c_str())) {
@@ -166,7 +164,7 @@ std::vector<DagInfo> Catalog::list() {
   }
   std::vector<DagInfo> out;
   for (const std::string& id : ids)
-    if (auto info = lookup(id, nullptr)) out.push_back(std::move(*info));
+    if (auto info = find(id, nullptr)) out.push_back(std::move(*info));
   return out;
 }
 

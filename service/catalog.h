@@ -52,6 +52,7 @@ class Catalog {
 
   std::vector<DagInfo> list();
   // nullopt: no such valid DAG (an invalid one is reported through `error`).
+  // Takes the lock only around the cache, never while a file is validated.
   std::optional<DagInfo> find(const std::string& id, std::string* error = nullptr);
   const std::string& root() const { return root_; }
 
@@ -63,8 +64,6 @@ class Catalog {
     std::optional<DagInfo> info;
     std::string error;
   };
-  // Takes mutex_ only around the cache, never while a file is validated.
-  std::optional<DagInfo> lookup(const std::string& id, std::string* error);
 
   std::string root_;
   std::mutex mutex_;
