@@ -63,9 +63,16 @@ inline uint32_t nonZeroBytes(uint64_t brick) {
 // within tMin of the origin (beamStart below gives such a bound): the only
 // cells a ray visits differently are those it would touch exactly at tMin
 // and leave at once, and a set voxel there would lie within tMin.
+//
+// The walk's state is the (mirrored) integer corner of the cube it is in
+// and that cube's size, plus the nodes above it. Every time is computed
+// from the corner when it is needed (planeTime is the one formula), so the
+// nodes on the stack keep only their reference and mask; moving on is a
+// few additions, and going up to the node whose mid-plane the exit plane is
+// is one count of leading zeros, without a branch.
 template <class Tree>
 RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-              double coneSlope, double tMin = 0) {
+                double coneSlope, double tMin = 0) {
   using Ref = typename Tree::Ref;
   RayHit out;
   if (tree.empty() || bounds.empty()) return out;
@@ -96,7 +103,6 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
     }
     if (moving[a]) inv[a] = 1.0 / std::abs(d[a]);
   }
-  auto planeTime = [&](int a, int64_t k) { return (double(k) - mo[a]) * inv[a]; };
   if (!moving[0] && !moving[1] && !moving[2]) return out;  // no direction: no ray
 
   // Enter the box of the set voxels (slabs; a zero component keeps the ray
@@ -110,7 +116,7 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
       if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return out;
       continue;
     }
-    const double t0 = planeTime(a, lo[a]), t1 = planeTime(a, hi[a]);
+    const double t0 = (double(lo[a]) - mo[a]) * inv[a], t1 = (double(hi[a]) - mo[a]) * inv[a];
     if (t0 > t) t = t0, axis = a;
     tExit = std::min(tExit, t1);
   }
@@ -118,113 +124,111 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
   if (skipped) t = tMin, axis = -1;
   if (!(t <= tExit) || t > tMax) return out;
 
-  // A node on the path: its mask, the octant being visited, its corner, and
-  // the times the ray meets its mid-planes and its far faces (infinite on
-  // axes the ray does not move along). A child's exit plane on each axis is
-  // one of those two, so moving on costs no arithmetic, and each plane's
-  // time is computed once, where the node is entered.
-  struct Frame {
-    Ref node;
-    uint32_t mask;
-    int octant;                     // mirrored
-    std::array<int64_t, 3> corner;  // mirrored
-    std::array<double, 3> tMid, tEnd;
-  };
-  std::array<Frame, kMaxDepth> stack;
-  bool starting = true;  // no plane crossed yet: ties go to the cell the ray goes into
-  constexpr double kNever = std::numeric_limits<double>::infinity();
-
-  // Fills in the mid-plane times of a node of half size h and returns the
-  // (mirrored) octant the ray is in at time t. On the mid-plane at the
-  // start: the upper half, where the ray goes; later: the lower half, where
-  // it comes from.
-  auto enter = [&](Frame& f, int64_t h) {
-    int octant = 0;
-    for (int a = 0; a < 3; ++a) {
-      bool upper;
-      if (!moving[a]) {
-        f.tMid[a] = kNever;
-        upper = mo[a] >= double(f.corner[a] + h);
-      } else {
-        f.tMid[a] = planeTime(a, f.corner[a] + h);
-        upper = starting ? f.tMid[a] <= t : f.tMid[a] < t;
-      }
-      octant |= int(upper) << a;
-    }
-    return octant;
-  };
-
-  int level = 0;
-  stack[0].node = tree.root();
-  stack[0].mask = tree.mask(0, stack[0].node);
-  stack[0].corner = {0, 0, 0};
-  for (int a = 0; a < 3; ++a) stack[0].tEnd[a] = moving[a] ? planeTime(a, gridSize) : kNever;
-  int octant = enter(stack[0], gridSize >> 1);
-  // Each iteration enters a child or moves past one; the bound only guards
-  // against a rounding loop (a ray crosses at most 3 * 2^depth voxels, and
-  // each is reached through at most `depth` levels).
-  const uint64_t maxSteps = uint64_t(3 * depth + 3) * uint64_t(3 * gridSize + 3);
-  while (out.steps < maxSteps) {
-    ++out.steps;
-    Frame& f = stack[size_t(level)];
-    const int64_t half = gridSize >> (level + 1);
-    // The child's exit times: its far faces are the node's mid-planes in
-    // its lower halves and the node's far faces in its upper ones.
-    std::array<double, 3> exit;
-    for (int a = 0; a < 3; ++a) exit[a] = octant >> a & 1 ? f.tEnd[a] : f.tMid[a];
-    const int realOctant = octant ^ flip;
-    if (f.mask >> realOctant & 1) {
-      std::array<int64_t, 3> childCorner;
-      for (int a = 0; a < 3; ++a) childCorner[a] = f.corner[a] + (octant >> a & 1) * half;
-      // A voxel, or (with a cone) a non-empty cube no wider than the cone.
-      if (level == depth - 1 || double(half) <= coneSlope * t) {
-        // A hit before any plane is crossed from tMin means tMin was no
-        // bound for this ray after all (rounding of its plane times, for a
-        // ray grazing the nearest cube): trace it again from the start.
-        if (skipped && axis < 0) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
-        out.hit = true;
-        out.t = t;
-        out.cubeSize = half;
-        for (int a = 0; a < 3; ++a) out.voxel[a] = flip >> a & 1 ? gridSize - half - childCorner[a] : childCorner[a];
-        out.axis = axis < 0 ? 0 : axis;
-        out.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
-        return out;
-      }
-      f.octant = octant;
-      const Ref child = tree.child(level, f.node, f.mask, realOctant);
-      ++level;
-      Frame& c = stack[size_t(level)];
-      c.node = child;
-      c.mask = tree.mask(level, child);
-      c.corner = childCorner;
-      c.tEnd = exit;
-      octant = enter(c, half >> 1);
-      continue;
-    }
-    // Past the empty child: through the exit plane met first (ties: the
-    // lowest axis first, so every step is to a face neighbour).
-    int exitAxis = exit[1] < exit[0] ? 1 : 0;  // written to compile without branches
-    exitAxis = exit[2] < exit[size_t(exitAxis)] ? 2 : exitAxis;
-    const double tNext = exit[size_t(exitAxis)];
-    if (!(tNext <= tMax)) return out;  // beyond the limit (or nowhere: no axis moves)
-    t = std::max(t, tNext);
-    axis = exitAxis;
-    starting = false;
-    // Up while the plane is also the face of the node: the same plane is
-    // the node's nearest exit too (its other exits are no nearer). That is
-    // up to the node whose mid-plane it is: the one whose children are as
-    // wide as the highest bit in which the child's and the next cell's
-    // (mirrored) coordinates differ.
-    if (octant >> exitAxis & 1) {
-      const int64_t from = f.corner[size_t(exitAxis)] + half;  // the child's low face
-      const int64_t to = from + half;                           // the next cell's
-      if (to >= gridSize) return out;                           // out of the grid
-      level = depth - 1 - (63 - std::countl_zero(uint64_t(from ^ to)));
-      octant = stack[size_t(level)].octant;
-    }
-    octant ^= 1 << exitAxis;
+  // planeTime(a, k), the time the ray meets the plane x_a = k, is
+  // (k - origin) / |d|; on an axis the ray does not move along, the origin
+  // is taken as -infinity, so every plane is met at +infinity (never NaN,
+  // no 1/0), and the ray stays in the cells of its own coordinate there.
+  std::array<double, 3> base, scale;
+  std::array<int64_t, 3> fixedCell;
+  for (int a = 0; a < 3; ++a) {
+    base[a] = moving[a] ? mo[a] : -std::numeric_limits<double>::infinity();
+    scale[a] = moving[a] ? inv[a] : 1.0;
+    fixedCell[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
   }
-  return out;
+
+  // The walk, compiled twice: rays that move along every axis (nearly all)
+  // need no fixed coordinates. Everything in the loop is a scalar, so it
+  // stays in registers, and every choice that depends on the ray's data
+  // (which axis is crossed next, which half of a node it is in, how far up
+  // it goes) is a selection, not a branch; the branches left are whether a
+  // child is there, and the ends.
+  auto walk = [&]<bool kAllMoving>() -> RayHit {
+    const double b0 = base[0], b1 = base[1], b2 = base[2], s0 = scale[0], s1 = scale[1], s2 = scale[2];
+    auto planeTime = [](int64_t k, double b, double s) { return (double(k) - b) * s; };
+    // The cube the ray is in: its mirrored corner (c0, c1, c2) and size
+    // 2^shift, in the node stack[shift] (at level depth - 1 - shift).
+    int64_t c0 = 0, c1 = 0, c2 = 0;
+    int shift = depth - 1;
+    bool starting = true;  // no plane crossed yet
+    // Into the child of the node with corner c whose children are 2^shift
+    // wide, chosen by the node's mid-planes: on a mid-plane at the start the
+    // ray is in the upper half, where it goes; later in the lower half,
+    // where it comes from (and it crosses the plane next).
+    auto pickChild = [&] {
+      const int64_t half = int64_t{1} << shift;
+      const double m0 = planeTime(c0 + half, b0, s0), m1 = planeTime(c1 + half, b1, s1), m2 = planeTime(c2 + half, b2, s2);
+      bool u0 = (m0 < t) | (starting & (m0 == t)), u1 = (m1 < t) | (starting & (m1 == t)), u2 = (m2 < t) | (starting & (m2 == t));
+      if constexpr (!kAllMoving) {
+        u0 |= bool(fixedCell[0] >> shift & 1), u1 |= bool(fixedCell[1] >> shift & 1), u2 |= bool(fixedCell[2] >> shift & 1);
+      }
+      c0 += int64_t(u0) << shift, c1 += int64_t(u1) << shift, c2 += int64_t(u2) << shift;
+    };
+    struct Node {
+      Ref ref;
+      uint32_t mask;
+    };
+    std::array<Node, kMaxDepth> stack;
+    stack[size_t(shift)] = {tree.root(), tree.mask(0, tree.root())};
+    pickChild();
+    RayHit result;
+    // Each iteration enters a child or moves past one; the bound only
+    // guards against a rounding loop (a ray crosses at most 3 * 2^depth
+    // voxels, and each is reached through at most `depth` levels).
+    const uint64_t maxSteps = uint64_t(3 * depth + 3) * uint64_t(3 * gridSize + 3);
+    while (result.steps < maxSteps) {
+      ++result.steps;
+      const Node node = stack[size_t(shift)];
+      const int octant = int((c0 >> shift & 1) | (c1 >> shift & 1) << 1 | (c2 >> shift & 1) << 2) ^ flip;  // real, not mirrored
+      const int64_t half = int64_t{1} << shift;
+      if (node.mask >> octant & 1) {
+        // A voxel, or (with a cone) a non-empty cube no wider than the cone.
+        if (shift == 0 || (coneSlope > 0 && double(half) <= coneSlope * t)) {
+          // A hit before any plane is crossed from tMin means tMin was no
+          // bound for this ray after all (rounding of its plane times, for
+          // a ray grazing the nearest cube): trace it again from the start.
+          if (skipped && axis < 0) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
+          result.hit = true;
+          result.t = t;
+          result.cubeSize = half;
+          const std::array<int64_t, 3> c = {c0, c1, c2};
+          for (int a = 0; a < 3; ++a) result.voxel[a] = flip >> a & 1 ? gridSize - half - c[a] : c[a];
+          result.axis = axis < 0 ? 0 : axis;
+          result.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
+          return result;
+        }
+        const int level = depth - 1 - shift;
+        const Ref child = tree.child(level, node.ref, node.mask, octant);
+        --shift;
+        stack[size_t(shift)] = {child, tree.mask(level + 1, child)};
+        pickChild();
+        continue;
+      }
+      // Past the empty cube: through its exit plane met first (ties: the
+      // lowest axis first, so every step is to a face neighbour).
+      const double e0 = planeTime(c0 + half, b0, s0), e1 = planeTime(c1 + half, b1, s1), e2 = planeTime(c2 + half, b2, s2);
+      const bool yFirst = e1 < e0;
+      const double tNearXY = yFirst ? e1 : e0;
+      const bool zFirst = e2 < tNearXY;
+      const double tNext = zFirst ? e2 : tNearXY;
+      if (!(tNext <= tMax)) return result;  // beyond the limit (or nowhere: no axis moves)
+      const bool onX = !zFirst & !yFirst, onY = !zFirst & yFirst;
+      const int64_t n0 = c0 + (onX ? half : 0), n1 = c1 + (onY ? half : 0), n2 = c2 + (zFirst ? half : 0);
+      if ((n0 | n1 | n2) >> depth) return result;  // out of the grid
+      t = std::max(t, tNext);
+      axis = zFirst ? 2 : int(yFirst);
+      starting = false;
+      // The next cube is as wide as the highest bit in which its coordinate
+      // and the empty cube's differ: the plane crossed is the mid-plane of
+      // the node of that level (a node's own faces are its ancestors'
+      // mid-planes), and the same plane is the nearest exit of every node
+      // in between (their other exits are no nearer).
+      shift = 63 - std::countl_zero(uint64_t((c0 ^ n0) | (c1 ^ n1) | (c2 ^ n2)));
+      const int64_t align = -(int64_t{1} << shift);
+      c0 = n0 & align, c1 = n1 & align, c2 = n2 & align;
+    }
+    return result;
+  };
+  return moving[0] && moving[1] && moving[2] ? walk.template operator()<true>() : walk.template operator()<false>();
 }
 
 // A lower bound on the distance from `o` to every set voxel in the pyramid
