@@ -3,7 +3,11 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <new>
+#include <utility>
 #include <vector>
+
+#include <sys/mman.h>
 
 #include "core/error.h"
 #include "render/traverse.h"
@@ -35,6 +39,43 @@ uint32_t below(uint32_t mask, int octant) { return kBitCount[mask & ((1u << octa
 struct BrickLevels {
   static uint32_t mask(int level, int depth, uint64_t node) { return level == depth - 2 ? nonZeroBytes(node) : uint32_t(node); }
   static uint64_t child(uint64_t node, int octant) { return node >> (8 * octant) & 0xff; }
+};
+
+// An array of words in anonymous memory asked for in 2 MB pages (where the
+// kernel grants transparent huge pages): the traversal's reads jump across
+// up to gigabytes, and with 4 kB pages nearly every read at the fine levels
+// would also miss the TLB. Zero-filled, fixed size.
+class HugePageWords {
+ public:
+  HugePageWords() = default;
+  explicit HugePageWords(size_t count) : count_(count) {
+    if (count == 0) return;
+    constexpr size_t kHuge = size_t{2} << 20;
+    mappedBytes_ = (count * sizeof(uint64_t) + kHuge - 1) / kHuge * kHuge + kHuge;  // room to align
+    mapped_ = ::mmap(nullptr, mappedBytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (mapped_ == MAP_FAILED) throw std::bad_alloc();
+    const uintptr_t aligned = (reinterpret_cast<uintptr_t>(mapped_) + kHuge - 1) / kHuge * kHuge;
+    words_ = reinterpret_cast<uint64_t*>(aligned);
+    ::madvise(words_, mappedBytes_ - kHuge, MADV_HUGEPAGE);  // a hint: without it the pages are small
+  }
+  HugePageWords(HugePageWords&& other) noexcept { *this = std::move(other); }
+  HugePageWords& operator=(HugePageWords&& other) noexcept {
+    std::swap(mapped_, other.mapped_), std::swap(mappedBytes_, other.mappedBytes_);
+    std::swap(words_, other.words_), std::swap(count_, other.count_);
+    return *this;
+  }
+  ~HugePageWords() {
+    if (mapped_) ::munmap(mapped_, mappedBytes_);
+  }
+  uint64_t& operator[](size_t i) { return words_[i]; }
+  const uint64_t& operator[](size_t i) const { return words_[i]; }
+  size_t size() const { return count_; }
+
+ private:
+  void* mapped_ = nullptr;
+  size_t mappedBytes_ = 0;
+  uint64_t* words_ = nullptr;
+  size_t count_ = 0;
 };
 
 // The .svdag levels in place: a reference is a word offset in an interior
@@ -81,15 +122,20 @@ class TracingDagTree {
     // then its children, depth first.
     std::vector<std::vector<uint32_t>> placed(dag.interior.size());
     for (size_t l = 1; l < dag.interior.size(); ++l) placed[l].assign(dag.interior[l].size(), 0);
+    // One entry per child of every node: the words that are not headers.
+    uint64_t children = 0;
+    for (auto level : dag.interior) children += level.size() - interiorNodeCount(level);
+    if (children >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
+    entries_ = HugePageWords(size_t(children));
+    uint64_t used = 0;
     auto place = [&](auto& self, int level, uint32_t word) -> uint64_t {
       const size_t l = size_t(level);
       if (l > 0 && placed[l][word] != 0) return placed[l][word] - 1;
       const uint32_t* node = dag.interior[l].data() + word;
       const int count = std::popcount(childMaskOf(node[0]));
-      const uint64_t block = entries_.size();
-      if (block + 1 >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
+      const uint64_t block = used;
       if (l > 0) placed[l][word] = uint32_t(block + 1);
-      entries_.resize(block + size_t(count));
+      used += uint64_t(count);
       for (int i = 0; i < count; ++i) {
         const uint32_t ref = node[1 + i];
         entries_[block + size_t(i)] = level + 1 < depth_ - 2
@@ -99,7 +145,7 @@ class TracingDagTree {
       return block;
     };
     root_ = place(place, 0, 0) << 8 | childMaskOf(dag.interior[0][0]);
-    entries_.shrink_to_fit();
+    used_ = used;  // fewer than `children` only where some node is unreachable
   }
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
@@ -107,15 +153,20 @@ class TracingDagTree {
   uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? uint32_t(node & 0xff) : BrickLevels::mask(level, depth_, node); }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    return entries_[(node >> 8) + below(mask, octant)];
+    const uint64_t entry = entries_[(node >> 8) + below(mask, octant)];
+    // The child's own block is what the walk reads next if it goes down
+    // again: asked for now, its cache miss overlaps the arithmetic before.
+    if (level + 1 < depth_ - 2) __builtin_prefetch(&entries_[entry >> 8]);
+    return entry;
   }
-  uint64_t bytes() const { return entries_.size() * sizeof(uint64_t); }
+  uint64_t bytes() const { return used_ * sizeof(uint64_t); }
 
  private:
   int depth_;
   bool empty_;
   Ref root_ = 0;
-  std::vector<uint64_t> entries_;
+  HugePageWords entries_;
+  uint64_t used_ = 0;
 };
 
 // Pointer-only SVO: an interior node is 8 u32 word offsets (0: no child),
