@@ -285,15 +285,23 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
             ++myBeams;
             myEmptyBeams += tStart == kNoLimit;
           }
-          const RayHit miss;
+          // The beam's rays traced together; an empty beam's all miss and
+          // are not even set up.
+          std::array<Vec3, kBeam * kBeam> directions;
+          std::array<RayHit, kBeam * kBeam> found;
+          size_t count = 0;
           for (int y = by; y < by1; ++y)
-            for (int x = bx; x < bx1; ++x) {
-              const Vec3 dir = camera.direction(x, y);
-              // An empty beam's rays all miss: not even set up.
-              const RayHit h = tStart == kNoLimit ? miss : tracer.trace(camera.eye, dir, kNoLimit, coneSlope, tStart);
-              mySteps += h.steps;
-              myHits += h.hit;
-              sink.pixel(worker, x, y, dir, h);
+            for (int x = bx; x < bx1; ++x) directions[count++] = camera.direction(x, y);
+          if (tStart == kNoLimit)
+            std::fill_n(found.begin(), count, RayHit{});
+          else
+            tracer.traceMany(camera.eye, std::span(directions.data(), count), kNoLimit, coneSlope, tStart, std::span(found.data(), count));
+          size_t i = 0;
+          for (int y = by; y < by1; ++y)
+            for (int x = bx; x < bx1; ++x, ++i) {
+              mySteps += found[i].steps;
+              myHits += found[i].hit;
+              sink.pixel(worker, x, y, directions[i], found[i]);
             }
         }
     }

@@ -341,12 +341,33 @@ VoxelBox wholeGrid(int depth) {
 template <class Tree>
 class TreeTracer final : public Tracer {
  public:
-  TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr)
-      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes) {}
+  TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr, int ways = 0)
+      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes), ways_(ways) {
+    // Interleaving pays where the walk waits on memory: a structure far
+    // larger than the last-level cache (tens of MB). In cache, one walk at
+    // a time keeps its state in registers and is faster.
+    constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
+    if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
+    if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways));
+  }
   int depth() const override { return tree_.depth(); }
   RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax, double coneSlope,
                double tMin) const override {
     return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope, tMin);
+  }
+  void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax, double coneSlope,
+                 double tMin, std::span<RayHit> hits) const override {
+    if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+    const auto* d = directions.data();
+    const size_t n = directions.size();
+    switch (ways_) {
+      case 1:
+        for (size_t i = 0; i < n; ++i) hits[i] = detail::traverse(tree_, bounds_, origin, d[i], tMax, coneSlope, tMin);
+        return;
+      case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
+      case 3: return detail::traverseMany<Tree, 3>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
+      default: return detail::traverseMany<Tree, 4>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
+    }
   }
   double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
                    int64_t cellSize) const override {
@@ -360,6 +381,7 @@ class TreeTracer final : public Tracer {
   Tree tree_;
   VoxelBox bounds_;
   uint64_t bytes_;
+  int ways_;  // rays traceMany walks at once
 };
 
 // The view of a mask-pointer DAG encoding, and its leaves when they had to
@@ -381,13 +403,13 @@ RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const s
   return detail::traverse(DagTree(dag), wholeGrid(dag.depth), origin, direction, tMax, 0);
 }
 
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout) {
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout, int interleave) {
   if (layout == DagLayout::Tracing) {
     TracingDagTree tree(dag);
     const uint64_t bytes = tree.bytes();
-    return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes);
+    return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes, nullptr, interleave);
   }
-  return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag));
+  return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag), nullptr, interleave);
 }
 
 std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth) {

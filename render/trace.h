@@ -62,6 +62,14 @@ class Tracer {
   // at: coneSlope times the farthest hit).
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
                        double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
+  // The rays origin + t * directions[i], all with the same tMax, cone and
+  // tMin, into hits[i] (as many as directions): the same hits as trace()
+  // ray by ray. The tree tracers interleave a few rays a step at a time, so
+  // that one ray's cache misses and chains of arithmetic overlap another's.
+  virtual void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax,
+                         double coneSlope, double tMin, std::span<RayHit> hits) const {
+    for (size_t i = 0; i < directions.size(); ++i) hits[i] = trace(origin, directions[i], tMax, coneSlope, tMin);
+  }
   // A distance from `origin` within which no set voxel lies in the pyramid
   // spanned by the four unit directions `corners` (in order around it),
   // found on non-empty cubes of `cellSize` voxels (a power of two: larger is
@@ -85,7 +93,11 @@ class Tracer {
 // in their parents' entries, and nodes are in depth-first order, so entering
 // a child is one memory access instead of two or three.
 enum class DagLayout { InPlace, Tracing };
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace);
+//
+// `interleave`: how many rays traceMany() walks at once, 1 to 4; 0 picks by
+// size (4 for a DAG far larger than the last-level cache, where the walks
+// wait on memory, else 1).
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace, int interleave = 0);
 
 // Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
 // which must outlive the tracer and be a valid encoding (decode() checks).

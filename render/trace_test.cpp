@@ -10,6 +10,7 @@
 #include <memory>
 #include <random>
 
+#include "core/error.h"
 #include "core/voxel_set.h"
 #include "pipeline/reduce.h"
 #include "core/svo.h"
@@ -27,6 +28,29 @@ Dag cubeDag(int depth, int64_t lo, int64_t hi) {
     for (int64_t y = lo; y < hi; ++y)
       for (int64_t z = lo; z < hi; ++z) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
   return reduceToDag(buildSvo(voxelSetFromKeys(depth, keys)));
+}
+
+// Scattered voxels and a few solid lumps in a 32^3 grid.
+struct Scattered {
+  std::vector<std::array<int64_t, 3>> voxels;
+  VoxelSet set;
+};
+Scattered scatteredVoxels(std::mt19937_64& random) {
+  std::uniform_int_distribution<int> coordinate(0, 31);
+  Scattered out;
+  std::vector<uint64_t> keys;
+  auto add = [&](int64_t x, int64_t y, int64_t z) {
+    out.voxels.push_back({x, y, z});
+    keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+  };
+  for (int i = 0; i < 60; ++i) add(coordinate(random), coordinate(random), coordinate(random));
+  for (int x = 20; x < 26; ++x)
+    for (int y = 3; y < 9; ++y)
+      for (int z = 10; z < 13; ++z) add(x, y, z);
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  out.set = voxelSetFromKeys(5, keys);
+  return out;
 }
 
 }  // namespace
@@ -105,24 +129,11 @@ double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels, const 
 }
 
 TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
-  // Scattered voxels and a few solid lumps in a 32^3 grid; rays from
-  // outside and from inside, in every direction.
+  // Rays from outside and from inside, in every direction.
   std::mt19937_64 random(12345);
-  std::uniform_int_distribution<int> coordinate(0, 31);
-  std::vector<std::array<int64_t, 3>> voxels;
-  std::vector<uint64_t> keys;
-  auto add = [&](int64_t x, int64_t y, int64_t z) {
-    voxels.push_back({x, y, z});
-    keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
-  };
-  for (int i = 0; i < 60; ++i) add(coordinate(random), coordinate(random), coordinate(random));
-  for (int x = 20; x < 26; ++x)
-    for (int y = 3; y < 9; ++y)
-      for (int z = 10; z < 13; ++z) add(x, y, z);
-  std::sort(keys.begin(), keys.end());
-  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-  const VoxelSet set = voxelSetFromKeys(5, keys);
-  const Svo svo = buildSvo(set);
+  const Scattered scattered = scatteredVoxels(random);
+  const std::vector<std::array<int64_t, 3>>& voxels = scattered.voxels;
+  const Svo svo = buildSvo(scattered.set);
   const Dag dag = reduceToDag(svo);
   const DagView view = dag.view();
   std::vector<std::vector<uint8_t>> encoded;
@@ -178,6 +189,50 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
   // their bytes as they are.
   EXPECT_EQ(tracers[2]->bytes(), encoded[0].size());
   EXPECT_GT(tracers[4]->bytes(), encoded[2].size());
+}
+
+TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
+  // traceMany interleaves up to four walks; each ray must come out as
+  // trace() gives it: hit, distance, voxel, face and steps. Batches share an
+  // origin, a limit, a cone and a start; some rays have zero components
+  // (walked alone), and random starts land inside voxels (traced again).
+  std::mt19937_64 random(777);
+  const Scattered scattered = scatteredVoxels(random);
+  const Dag dag = reduceToDag(buildSvo(scattered.set));
+  std::uniform_real_distribution<double> position(-20, 52), unit(-1, 1), start(0, 40);
+  for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing})
+    for (int ways = 1; ways <= 4; ++ways) {
+      const auto tracer = makeDagTracer(dag.view(), layout, ways);
+      int hits = 0, parallel = 0;
+      for (int batch = 0; batch < 300; ++batch) {
+        const std::array<double, 3> o = {position(random), position(random), position(random)};
+        const double tMax = batch % 5 == 0 ? 10 + start(random) : kNoLimit;
+        const double cone = batch % 7 == 0 ? 0.05 : 0;
+        const double tMin = batch % 3 == 0 ? start(random) : 0;
+        std::vector<std::array<double, 3>> directions(size_t(1 + random() % 70));
+        for (auto& d : directions) {
+          const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
+          for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
+          if (random() % 8 == 0) d[random() % 3] = 0, ++parallel;
+        }
+        std::vector<RayHit> found(directions.size());
+        tracer->traceMany(o, directions, tMax, cone, tMin, found);
+        for (size_t i = 0; i < directions.size(); ++i) {
+          const RayHit e = tracer->trace(o, directions[i], tMax, cone, tMin);
+          ASSERT_EQ(found[i].hit, e.hit) << batch << " " << i;
+          ASSERT_EQ(found[i].t, e.t);
+          ASSERT_EQ(found[i].voxel, e.voxel);
+          ASSERT_EQ(found[i].cubeSize, e.cubeSize);
+          ASSERT_EQ(found[i].axis, e.axis);
+          ASSERT_EQ(found[i].normalSign, e.normalSign);
+          ASSERT_EQ(found[i].steps, e.steps);
+          hits += e.hit;
+        }
+      }
+      EXPECT_GT(hits, 500);
+      EXPECT_GT(parallel, 500);
+    }
+  EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
 }
 
 TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {

@@ -42,6 +42,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <utility>
 
 #include "core/voxel_set.h"
 #include "render/trace.h"
@@ -58,6 +59,10 @@ inline uint32_t nonZeroBytes(uint64_t brick) {
   return uint32_t(((t & 0x0101010101010101ull) * 0x0102040810204080ull) >> 56);
 }
 
+// One ray's walk, a step at a time: traverse() runs one to its end,
+// traverseMany() interleaves several so that one's cache misses and long
+// chains of arithmetic overlap another's.
+//
 // With tMin > 0 the walk starts at t = tMin, in the cells the ray goes into
 // there. That gives the same hits as from t = 0 when no set voxel lies
 // within tMin of the origin (beamStart below gives such a bound): the only
@@ -69,166 +74,262 @@ inline uint32_t nonZeroBytes(uint64_t brick) {
 // from the corner when it is needed (planeTime is the one formula), so the
 // nodes on the stack keep only their reference and mask; moving on is a
 // few additions, and going up to the node whose mid-plane the exit plane is
-// is one count of leading zeros, without a branch.
+// is one count of leading zeros. Every choice that depends on the ray's
+// data (which axis is crossed next, which half of a node it is in, how far
+// up it goes) is a selection, not a branch; the branches left are whether
+// a child is there, and the ends.
+template <class Tree>
+class RayWalk {
+ public:
+  using Ref = typename Tree::Ref;
+  struct Node {
+    Ref ref;
+    uint32_t mask;
+  };
+  // stack[s]: the node on the path whose children are 2^s wide. Kept apart
+  // from the walk, whose few scalars then stay in registers.
+  using Stack = std::array<Node, kMaxDepth>;
+  explicit RayWalk(Stack& stack) : stack_(stack) {}
+
+  // Sets the ray up; false when it is over before any step (it misses the
+  // box of the set voxels, or is no ray).
+  bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
+             double coneSlope, double tMin) {
+    result_ = RayHit{};
+    retrace_ = false;
+    if (tree.empty() || bounds.empty()) return false;
+    depth_ = tree.depth();
+    gridSize_ = int64_t{1} << depth_;
+    tMax_ = tMax, coneSlope_ = coneSlope;
+    // The walk runs in a mirrored grid where no direction is negative: x ->
+    // 2^depth - x on each axis the ray runs backwards along. A cube stays
+    // a cube of the same grid, its octant bit on that axis flips, and the
+    // tie rules map onto the real ones exactly (the near side stays the
+    // near side), so no step tests the direction's sign.
+    flip_ = 0;
+    std::array<double, 3> mo, inv{};
+    std::array<bool, 3> moving;
+    std::array<int64_t, 3> lo, hi;
+    for (int a = 0; a < 3; ++a)
+      if (!std::isfinite(o[a]) || !std::isfinite(d[a])) return false;  // no ray
+    for (int a = 0; a < 3; ++a) {
+      // A component too small to invert (subnormal) counts as zero: the ray
+      // is parallel to those planes for as far as a double can tell.
+      moving[a] = std::abs(d[a]) >= std::numeric_limits<double>::min();
+      if (moving[a] && d[a] < 0) {
+        flip_ |= 1 << a;
+        mo[a] = double(gridSize_) - o[a];
+        lo[a] = gridSize_ - bounds.hi[a], hi[a] = gridSize_ - bounds.lo[a];
+      } else {
+        mo[a] = o[a];
+        lo[a] = bounds.lo[a], hi[a] = bounds.hi[a];
+      }
+      if (moving[a]) inv[a] = 1.0 / std::abs(d[a]);
+    }
+    if (!moving[0] && !moving[1] && !moving[2]) return false;  // no direction: no ray
+    allMoving_ = moving[0] && moving[1] && moving[2];
+
+    // Enter the box of the set voxels (slabs; a zero component keeps the
+    // ray inside or outside its slab for good, and in the plane x = hi it
+    // belongs to the cells beyond the box). Nothing outside the box is set,
+    // so the walk may start where the ray enters it.
+    t_ = 0;
+    double tExit = std::numeric_limits<double>::infinity();
+    axis_ = -1;  // the axis of the last plane crossed; -1: none yet
+    for (int a = 0; a < 3; ++a) {
+      if (!moving[a]) {
+        if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return false;
+        continue;
+      }
+      const double t0 = (double(lo[a]) - mo[a]) * inv[a], t1 = (double(hi[a]) - mo[a]) * inv[a];
+      if (t0 > t_) t_ = t0, axis_ = a;
+      tExit = std::min(tExit, t1);
+    }
+    skipped_ = tMin > t_;  // starting past where the ray enters the box
+    if (skipped_) t_ = tMin, axis_ = -1;
+    if (!(t_ <= tExit) || t_ > tMax) return false;
+
+    // planeTime(a, k), the time the ray meets the plane x_a = k, is
+    // (k - origin) / |d|; on an axis the ray does not move along, the
+    // origin is taken as -infinity, so every plane is met at +infinity
+    // (never NaN, no 1/0), and the ray stays in the cells of its own
+    // coordinate there.
+    for (int a = 0; a < 3; ++a) {
+      base_[a] = moving[a] ? mo[a] : -std::numeric_limits<double>::infinity();
+      scale_[a] = moving[a] ? inv[a] : 1.0;
+      fixedCell_[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
+    }
+    c_ = {0, 0, 0};
+    shift_ = depth_ - 1;
+    starting_ = true;
+    stack_[size_t(shift_)] = {tree.root(), tree.mask(0, tree.root())};
+    // A ray crosses at most 3 * 2^depth voxels, each reached through at
+    // most `depth` levels: the bound only guards against a rounding loop.
+    maxSteps_ = uint64_t(3 * depth_ + 3) * uint64_t(3 * gridSize_ + 3);
+    if (allMoving_)
+      pickChild<true>();
+    else
+      pickChild<false>();
+    return true;
+  }
+
+  bool allMoving() const { return allMoving_; }
+  // The walk hit before crossing any plane from tMin: tMin was no bound
+  // for this ray after all (rounding of its plane times, for a ray grazing
+  // the nearest cube), and it must be traced again from the start.
+  bool retrace() const { return retrace_; }
+  const RayHit& result() const { return result_; }
+
+  // One step: into a child, or past one. False when the walk is over.
+  // kAllMoving: the ray moves along every axis (allMoving()).
+  template <bool kAllMoving>
+  bool step(const Tree& tree) {
+    if (result_.steps >= maxSteps_) return false;
+    ++result_.steps;
+    const int shift = shift_;
+    const Node node = stack_[size_t(shift)];
+    const int64_t c0 = c_[0], c1 = c_[1], c2 = c_[2];
+    const int octant = int((c0 >> shift & 1) | (c1 >> shift & 1) << 1 | (c2 >> shift & 1) << 2) ^ flip_;  // real, not mirrored
+    const int64_t half = int64_t{1} << shift;
+    if (node.mask >> octant & 1) {
+      // A voxel, or (with a cone) a non-empty cube no wider than the cone.
+      if (shift == 0 || (coneSlope_ > 0 && double(half) <= coneSlope_ * t_)) {
+        if (skipped_ && axis_ < 0) {
+          retrace_ = true;
+          return false;
+        }
+        result_.hit = true;
+        result_.t = t_;
+        result_.cubeSize = half;
+        for (int a = 0; a < 3; ++a) result_.voxel[a] = flip_ >> a & 1 ? gridSize_ - half - c_[a] : c_[a];
+        result_.axis = axis_ < 0 ? 0 : axis_;
+        result_.normalSign = axis_ < 0 ? 0 : (flip_ >> axis_ & 1 ? 1 : -1);
+        return false;
+      }
+      const int level = depth_ - 1 - shift;
+      const Ref child = tree.child(level, node.ref, node.mask, octant);
+      shift_ = shift - 1;
+      stack_[size_t(shift - 1)] = {child, tree.mask(level + 1, child)};
+      pickChild<kAllMoving>();
+      return true;
+    }
+    // Past the empty cube: through its exit plane met first (ties: the
+    // lowest axis first, so every step is to a face neighbour).
+    const double e0 = planeTime(0, c0 + half), e1 = planeTime(1, c1 + half), e2 = planeTime(2, c2 + half);
+    const bool yFirst = e1 < e0;
+    const double tNearXY = yFirst ? e1 : e0;
+    const bool zFirst = e2 < tNearXY;
+    const double tNext = zFirst ? e2 : tNearXY;
+    if (!(tNext <= tMax_)) return false;  // beyond the limit (or nowhere: no axis moves)
+    const bool onX = !zFirst & !yFirst, onY = !zFirst & yFirst;
+    const int64_t n0 = c0 + (onX ? half : 0), n1 = c1 + (onY ? half : 0), n2 = c2 + (zFirst ? half : 0);
+    if ((n0 | n1 | n2) >> depth_) return false;  // out of the grid
+    t_ = std::max(t_, tNext);
+    axis_ = zFirst ? 2 : int(yFirst);
+    starting_ = false;
+    // The next cube is as wide as the highest bit in which its coordinate
+    // and the empty cube's differ: the plane crossed is the mid-plane of
+    // the node of that level (a node's own faces are its ancestors'
+    // mid-planes), and the same plane is the nearest exit of every node in
+    // between (their other exits are no nearer).
+    const int up = 63 - std::countl_zero(uint64_t((c0 ^ n0) | (c1 ^ n1) | (c2 ^ n2)));
+    const int64_t align = -(int64_t{1} << up);
+    shift_ = up;
+    c_ = {n0 & align, n1 & align, n2 & align};
+    return true;
+  }
+
+ private:
+  double planeTime(int a, int64_t k) const { return (double(k) - base_[size_t(a)]) * scale_[size_t(a)]; }
+
+  // Into the child of the node with corner c whose children are 2^shift
+  // wide, chosen by the node's mid-planes: on a mid-plane at the start the
+  // ray is in the upper half, where it goes; later in the lower half, where
+  // it comes from (and it crosses the plane next).
+  template <bool kAllMoving>
+  void pickChild() {
+    const int shift = shift_;
+    const int64_t half = int64_t{1} << shift;
+    const double m0 = planeTime(0, c_[0] + half), m1 = planeTime(1, c_[1] + half), m2 = planeTime(2, c_[2] + half);
+    const double t = t_;
+    const bool starting = starting_;
+    bool u0 = (m0 < t) | (starting & (m0 == t)), u1 = (m1 < t) | (starting & (m1 == t)), u2 = (m2 < t) | (starting & (m2 == t));
+    if constexpr (!kAllMoving) {
+      u0 |= bool(fixedCell_[0] >> shift & 1), u1 |= bool(fixedCell_[1] >> shift & 1), u2 |= bool(fixedCell_[2] >> shift & 1);
+    }
+    c_[0] += int64_t(u0) << shift, c_[1] += int64_t(u1) << shift, c_[2] += int64_t(u2) << shift;
+  }
+
+  RayHit result_;
+  bool retrace_ = false, skipped_ = false, starting_ = true, allMoving_ = true;
+  int depth_ = 0, flip_ = 0, axis_ = -1, shift_ = 0;
+  int64_t gridSize_ = 0;
+  double t_ = 0, tMax_ = 0, coneSlope_ = 0;
+  uint64_t maxSteps_ = 0;
+  std::array<double, 3> base_{}, scale_{};
+  std::array<int64_t, 3> fixedCell_{}, c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
+  Stack& stack_;
+};
+
 template <class Tree>
 RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
                 double coneSlope, double tMin = 0) {
-  using Ref = typename Tree::Ref;
-  RayHit out;
-  if (tree.empty() || bounds.empty()) return out;
-  const int depth = tree.depth();
-  const int64_t gridSize = int64_t{1} << depth;
-  // The walk runs in a mirrored grid where no direction is negative: x ->
-  // 2^depth - x on each axis the ray runs backwards along. A cube stays a
-  // cube of the same grid, its octant bit on that axis flips, and the tie
-  // rules below map onto the real ones exactly (the near side stays the
-  // near side), so no step tests the direction's sign.
-  int flip = 0;  // axes mirrored, as an octant mask
-  std::array<double, 3> mo, inv{};
-  std::array<bool, 3> moving;
-  std::array<int64_t, 3> lo, hi;
-  for (int a = 0; a < 3; ++a)
-    if (!std::isfinite(o[a]) || !std::isfinite(d[a])) return out;  // no ray
-  for (int a = 0; a < 3; ++a) {
-    // A component too small to invert (subnormal) counts as zero: the ray
-    // is parallel to those planes for as far as a double can tell.
-    moving[a] = std::abs(d[a]) >= std::numeric_limits<double>::min();
-    if (moving[a] && d[a] < 0) {
-      flip |= 1 << a;
-      mo[a] = double(gridSize) - o[a];
-      lo[a] = gridSize - bounds.hi[a], hi[a] = gridSize - bounds.lo[a];
-    } else {
-      mo[a] = o[a];
-      lo[a] = bounds.lo[a], hi[a] = bounds.hi[a];
-    }
-    if (moving[a]) inv[a] = 1.0 / std::abs(d[a]);
-  }
-  if (!moving[0] && !moving[1] && !moving[2]) return out;  // no direction: no ray
-
-  // Enter the box of the set voxels (slabs; a zero component keeps the ray
-  // inside or outside its slab for good, and in the plane x = hi it belongs
-  // to the cells beyond the box). Nothing outside the box is set, so the
-  // walk may start where the ray enters it.
-  double t = 0, tExit = std::numeric_limits<double>::infinity();
-  int axis = -1;  // the axis of the last plane crossed; -1: none yet
-  for (int a = 0; a < 3; ++a) {
-    if (!moving[a]) {
-      if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return out;
-      continue;
-    }
-    const double t0 = (double(lo[a]) - mo[a]) * inv[a], t1 = (double(hi[a]) - mo[a]) * inv[a];
-    if (t0 > t) t = t0, axis = a;
-    tExit = std::min(tExit, t1);
-  }
-  const bool skipped = tMin > t;  // starting past where the ray enters the box
-  if (skipped) t = tMin, axis = -1;
-  if (!(t <= tExit) || t > tMax) return out;
-
-  // planeTime(a, k), the time the ray meets the plane x_a = k, is
-  // (k - origin) / |d|; on an axis the ray does not move along, the origin
-  // is taken as -infinity, so every plane is met at +infinity (never NaN,
-  // no 1/0), and the ray stays in the cells of its own coordinate there.
-  std::array<double, 3> base, scale;
-  std::array<int64_t, 3> fixedCell;
-  for (int a = 0; a < 3; ++a) {
-    base[a] = moving[a] ? mo[a] : -std::numeric_limits<double>::infinity();
-    scale[a] = moving[a] ? inv[a] : 1.0;
-    fixedCell[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
-  }
-
-  // The walk, compiled twice: rays that move along every axis (nearly all)
-  // need no fixed coordinates. Everything in the loop is a scalar, so it
-  // stays in registers, and every choice that depends on the ray's data
-  // (which axis is crossed next, which half of a node it is in, how far up
-  // it goes) is a selection, not a branch; the branches left are whether a
-  // child is there, and the ends.
-  auto walk = [&]<bool kAllMoving>() -> RayHit {
-    const double b0 = base[0], b1 = base[1], b2 = base[2], s0 = scale[0], s1 = scale[1], s2 = scale[2];
-    auto planeTime = [](int64_t k, double b, double s) { return (double(k) - b) * s; };
-    // The cube the ray is in: its mirrored corner (c0, c1, c2) and size
-    // 2^shift, in the node stack[shift] (at level depth - 1 - shift).
-    int64_t c0 = 0, c1 = 0, c2 = 0;
-    int shift = depth - 1;
-    bool starting = true;  // no plane crossed yet
-    // Into the child of the node with corner c whose children are 2^shift
-    // wide, chosen by the node's mid-planes: on a mid-plane at the start the
-    // ray is in the upper half, where it goes; later in the lower half,
-    // where it comes from (and it crosses the plane next).
-    auto pickChild = [&] {
-      const int64_t half = int64_t{1} << shift;
-      const double m0 = planeTime(c0 + half, b0, s0), m1 = planeTime(c1 + half, b1, s1), m2 = planeTime(c2 + half, b2, s2);
-      bool u0 = (m0 < t) | (starting & (m0 == t)), u1 = (m1 < t) | (starting & (m1 == t)), u2 = (m2 < t) | (starting & (m2 == t));
-      if constexpr (!kAllMoving) {
-        u0 |= bool(fixedCell[0] >> shift & 1), u1 |= bool(fixedCell[1] >> shift & 1), u2 |= bool(fixedCell[2] >> shift & 1);
+  typename RayWalk<Tree>::Stack stack;
+  RayWalk<Tree> walk(stack);
+  if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin)) {
+    if (walk.allMoving())
+      while (walk.template step<true>(tree)) {
       }
-      c0 += int64_t(u0) << shift, c1 += int64_t(u1) << shift, c2 += int64_t(u2) << shift;
-    };
-    struct Node {
-      Ref ref;
-      uint32_t mask;
-    };
-    std::array<Node, kMaxDepth> stack;
-    stack[size_t(shift)] = {tree.root(), tree.mask(0, tree.root())};
-    pickChild();
-    RayHit result;
-    // Each iteration enters a child or moves past one; the bound only
-    // guards against a rounding loop (a ray crosses at most 3 * 2^depth
-    // voxels, and each is reached through at most `depth` levels).
-    const uint64_t maxSteps = uint64_t(3 * depth + 3) * uint64_t(3 * gridSize + 3);
-    while (result.steps < maxSteps) {
-      ++result.steps;
-      const Node node = stack[size_t(shift)];
-      const int octant = int((c0 >> shift & 1) | (c1 >> shift & 1) << 1 | (c2 >> shift & 1) << 2) ^ flip;  // real, not mirrored
-      const int64_t half = int64_t{1} << shift;
-      if (node.mask >> octant & 1) {
-        // A voxel, or (with a cone) a non-empty cube no wider than the cone.
-        if (shift == 0 || (coneSlope > 0 && double(half) <= coneSlope * t)) {
-          // A hit before any plane is crossed from tMin means tMin was no
-          // bound for this ray after all (rounding of its plane times, for
-          // a ray grazing the nearest cube): trace it again from the start.
-          if (skipped && axis < 0) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
-          result.hit = true;
-          result.t = t;
-          result.cubeSize = half;
-          const std::array<int64_t, 3> c = {c0, c1, c2};
-          for (int a = 0; a < 3; ++a) result.voxel[a] = flip >> a & 1 ? gridSize - half - c[a] : c[a];
-          result.axis = axis < 0 ? 0 : axis;
-          result.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
-          return result;
-        }
-        const int level = depth - 1 - shift;
-        const Ref child = tree.child(level, node.ref, node.mask, octant);
-        --shift;
-        stack[size_t(shift)] = {child, tree.mask(level + 1, child)};
-        pickChild();
-        continue;
+    else
+      while (walk.template step<false>(tree)) {
       }
-      // Past the empty cube: through its exit plane met first (ties: the
-      // lowest axis first, so every step is to a face neighbour).
-      const double e0 = planeTime(c0 + half, b0, s0), e1 = planeTime(c1 + half, b1, s1), e2 = planeTime(c2 + half, b2, s2);
-      const bool yFirst = e1 < e0;
-      const double tNearXY = yFirst ? e1 : e0;
-      const bool zFirst = e2 < tNearXY;
-      const double tNext = zFirst ? e2 : tNearXY;
-      if (!(tNext <= tMax)) return result;  // beyond the limit (or nowhere: no axis moves)
-      const bool onX = !zFirst & !yFirst, onY = !zFirst & yFirst;
-      const int64_t n0 = c0 + (onX ? half : 0), n1 = c1 + (onY ? half : 0), n2 = c2 + (zFirst ? half : 0);
-      if ((n0 | n1 | n2) >> depth) return result;  // out of the grid
-      t = std::max(t, tNext);
-      axis = zFirst ? 2 : int(yFirst);
-      starting = false;
-      // The next cube is as wide as the highest bit in which its coordinate
-      // and the empty cube's differ: the plane crossed is the mid-plane of
-      // the node of that level (a node's own faces are its ancestors'
-      // mid-planes), and the same plane is the nearest exit of every node
-      // in between (their other exits are no nearer).
-      shift = 63 - std::countl_zero(uint64_t((c0 ^ n0) | (c1 ^ n1) | (c2 ^ n2)));
-      const int64_t align = -(int64_t{1} << shift);
-      c0 = n0 & align, c1 = n1 & align, c2 = n2 & align;
-    }
-    return result;
+  }
+  if (walk.retrace()) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
+  return walk.result();
+}
+
+// The rays o + t * d[i], all from one origin with the same tMax, cone and
+// tMin, into hits[i]: the same hits as traverse() ray by ray, with kWays
+// walks interleaved a step at a time.
+template <class Tree, int kWays>
+void traverseMany(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d, size_t count,
+                  double tMax, double coneSlope, double tMin, RayHit* hits) {
+  std::array<typename RayWalk<Tree>::Stack, kWays> stacks;
+  auto walks = [&]<size_t... w>(std::index_sequence<w...>) {
+    return std::array<RayWalk<Tree>, kWays>{RayWalk<Tree>(stacks[w])...};
+  }(std::make_index_sequence<kWays>{});
+  std::array<size_t, kWays> ray{};
+  std::array<bool, kWays> busy{};
+  size_t next = 0;
+  auto finish = [&](int w) {
+    const size_t i = ray[size_t(w)];
+    hits[i] = walks[size_t(w)].retrace() ? traverse(tree, bounds, o, d[i], tMax, coneSlope, 0) : walks[size_t(w)].result();
   };
-  return moving[0] && moving[1] && moving[2] ? walk.template operator()<true>() : walk.template operator()<false>();
+  // The next ray that needs steps into walk w; false when none is left.
+  // Rays that stop parallel to an axis are rare: they are traced alone.
+  auto begin = [&](int w) {
+    while (next < count) {
+      const size_t i = next++;
+      ray[size_t(w)] = i;
+      if (!walks[size_t(w)].start(tree, bounds, o, d[i], tMax, coneSlope, tMin)) {
+        finish(w);
+      } else if (!walks[size_t(w)].allMoving()) {
+        hits[i] = traverse(tree, bounds, o, d[i], tMax, coneSlope, tMin);
+      } else {
+        return true;
+      }
+    }
+    return false;
+  };
+  int running = 0;
+  for (int w = 0; w < kWays; ++w) running += busy[size_t(w)] = begin(w);
+  while (running > 0) {
+    for (int w = 0; w < kWays; ++w) {
+      if (!busy[size_t(w)] || walks[size_t(w)].template step<true>(tree)) continue;
+      finish(w);
+      if (!(busy[size_t(w)] = begin(w))) --running;
+    }
+  }
 }
 
 // A lower bound on the distance from `o` to every set voxel in the pyramid
@@ -264,57 +365,71 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
   }
   const int depth = tree.depth();
   const int64_t gridSize = int64_t{1} << depth;
-  // The cube [lo, lo + size): outside the pyramid, or its distance from o.
-  auto outside = [&](const std::array<int64_t, 3>& lo, int64_t size) {
-    for (const V& n : normal) {
-      double best = 0, scale = 0;  // n . (p - o) at the cube's corner farthest along n
-      for (int a = 0; a < 3; ++a) {
-        const double p = double(lo[size_t(a)] + (n[size_t(a)] > 0 ? size : 0)) - o[size_t(a)];
-        best += n[size_t(a)] * p;
-        scale += std::abs(n[size_t(a)]) * (std::abs(p) + 1);
-      }
-      if (best < -1e-9 * scale) return true;
+  // A cube lies outside side plane i when n_i . (p - o) < 0 at its corner
+  // p farthest along n_i. For the children (2^s wide) of a node with corner
+  // q, that corner is q + 2^s (bit_a(octant) + [n_a > 0]) on each axis, so
+  // the test is n_i . (q - o) + 2^s * offset[i][octant], with the offsets
+  // worked out once per beam. The margin bounds the rounding of either form
+  // far from above: 1e-9 of the largest term, where a double's rounding is
+  // 1e-16 of it.
+  std::array<std::array<double, 8>, 4> offset;
+  std::array<double, 4> margin;
+  const double extent = std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + 2 * double(gridSize) + 1;
+  for (int i = 0; i < 4; ++i) {
+    const V& n = normal[size_t(i)];
+    for (int octant = 0; octant < 8; ++octant) {
+      double sum = 0;
+      for (int a = 0; a < 3; ++a) sum += n[size_t(a)] * double((octant >> a & 1) + (n[size_t(a)] > 0 ? 1 : 0));
+      offset[size_t(i)][size_t(octant)] = sum;
     }
-    return false;
+    margin[size_t(i)] = 1e-9 * (std::abs(n[0]) + std::abs(n[1]) + std::abs(n[2])) * extent;
+  }
+  auto planeValue = [&](int i, const std::array<int64_t, 3>& q) {
+    const V& n = normal[size_t(i)];
+    return n[0] * (double(q[0]) - o[0]) + n[1] * (double(q[1]) - o[1]) + n[2] * (double(q[2]) - o[2]);
   };
-  auto distance = [&](const std::array<int64_t, 3>& lo, int64_t size) {
+  // Squared distance from o to the cube [lo, lo + size).
+  auto distanceSquared = [&](const std::array<int64_t, 3>& lo, int64_t size) {
     double sum = 0;
     for (int a = 0; a < 3; ++a) {
       const double below = double(lo[size_t(a)]) - o[size_t(a)], above = o[size_t(a)] - double(lo[size_t(a)] + size);
       const double gap = std::max({below, above, 0.0});
       sum += gap * gap;
     }
-    // Rounded down by far more than the rounding of the traversal's plane
-    // times (a few ulps of the coordinates, divided by the direction).
-    return std::max(0.0, std::sqrt(sum) * (1 - 1e-7) - 1e-3);
+    return sum;
   };
   struct Node {
     Ref ref;
     int level;
     std::array<int64_t, 3> corner;
-    double distance;
+    double distanceSquared;
   };
   // Depth-first, nearest child last onto the stack; at most 7 waiting
   // siblings per level.
   std::array<Node, 8 * kMaxDepth> stack;
   size_t top = 0;
   const std::array<int64_t, 3> origin{0, 0, 0};
-  if (outside(origin, gridSize)) return kNone;
-  stack[top++] = {tree.root(), 0, origin, distance(origin, gridSize)};
-  double best = kNone;
+  for (int i = 0; i < 4; ++i)  // the root: its far corner is as octant 0's at twice the size
+    if (planeValue(i, origin) + double(gridSize) * offset[size_t(i)][0] < -margin[size_t(i)]) return kNone;
+  stack[top++] = {tree.root(), 0, origin, distanceSquared(origin, gridSize)};
+  double best = kNone;  // squared
   while (top > 0) {
     const Node node = stack[--top];
-    if (node.distance >= best) continue;
+    if (node.distanceSquared >= best) continue;
     const int64_t half = gridSize >> (node.level + 1);
     const uint32_t mask = tree.mask(node.level, node.ref);
+    std::array<double, 4> nodeValue;
+    for (int i = 0; i < 4; ++i) nodeValue[size_t(i)] = planeValue(i, node.corner);
     std::array<Node, 8> children;
     int count = 0;
     for (int octant = 0; octant < 8; ++octant) {
       if (!(mask >> octant & 1)) continue;
+      bool out = false;
+      for (int i = 0; i < 4; ++i) out |= nodeValue[size_t(i)] + double(half) * offset[size_t(i)][size_t(octant)] < -margin[size_t(i)];
+      if (out) continue;
       std::array<int64_t, 3> c;
       for (int a = 0; a < 3; ++a) c[size_t(a)] = node.corner[size_t(a)] + (octant >> a & 1) * half;
-      if (outside(c, half)) continue;
-      const double dist = distance(c, half);
+      const double dist = distanceSquared(c, half);
       if (dist >= best) continue;
       if (half <= cellSize || node.level + 1 == depth) {
         best = dist;
@@ -325,11 +440,13 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
     // Farthest first onto the stack, so the nearest is taken next (an
     // insertion sort: at most eight).
     for (int i = 1; i < count; ++i)
-      for (int k = i; k > 0 && children[size_t(k - 1)].distance < children[size_t(k)].distance; --k)
+      for (int k = i; k > 0 && children[size_t(k - 1)].distanceSquared < children[size_t(k)].distanceSquared; --k)
         std::swap(children[size_t(k - 1)], children[size_t(k)]);
     for (int i = 0; i < count; ++i) stack[top++] = children[size_t(i)];
   }
-  return best;
+  // Rounded down by far more than the rounding of the traversal's plane
+  // times (a few ulps of the coordinates, divided by the direction).
+  return best == kNone ? kNone : std::max(0.0, std::sqrt(best) * (1 - 1e-7) - 1e-3);
 }
 
 }  // namespace svodag::detail
