@@ -361,9 +361,7 @@ class TreeTracer final : public Tracer {
     const auto* d = directions.data();
     const size_t n = directions.size();
     switch (ways_) {
-      case 1:
-        for (size_t i = 0; i < n; ++i) hits[i] = detail::traverse(tree_, bounds_, origin, d[i], tMax, coneSlope, tMin);
-        return;
+      case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
       case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
       case 3: return detail::traverseMany<Tree, 3>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
       default: return detail::traverseMany<Tree, 4>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());

@@ -195,7 +195,9 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   // traceMany interleaves up to four walks; each ray must come out as
   // trace() gives it: hit, distance, voxel, face and steps. Batches share an
   // origin, a limit, a cone and a start; some rays have zero components
-  // (walked alone), and random starts land inside voxels (traced again).
+  // (walked alone), random starts land inside voxels (traced again), and
+  // narrow bundles start near the voxels they aim at, most of their rays in
+  // a node deep down that the batch shares.
   std::mt19937_64 random(777);
   const Scattered scattered = scatteredVoxels(random);
   const Dag dag = reduceToDag(buildSvo(scattered.set));
@@ -204,17 +206,33 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
     for (int ways = 1; ways <= 4; ++ways) {
       const auto tracer = makeDagTracer(dag.view(), layout, ways);
       int hits = 0, parallel = 0;
+      uint64_t stepsSaved = 0;
       for (int batch = 0; batch < 300; ++batch) {
         const std::array<double, 3> o = {position(random), position(random), position(random)};
         const double tMax = batch % 5 == 0 ? 10 + start(random) : kNoLimit;
         const double cone = batch % 7 == 0 ? 0.05 : 0;
-        const double tMin = batch % 3 == 0 ? start(random) : 0;
+        const double randomStart = batch % 3 == 0 ? start(random) : 0;
+        double beamStart = 0;
         std::vector<std::array<double, 3>> directions(size_t(1 + random() % 70));
+        const bool beam = batch % 2 == 1;
+        if (beam) {
+          // A narrow bundle aimed at a voxel, starting a few voxels short of
+          // it: most rays begin in a shared node deep down.
+          const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
+          std::array<double, 3> centre;
+          for (int a = 0; a < 3; ++a) centre[a] = double(v[a]) + 0.5 - o[a];
+          const double length = std::sqrt(centre[0] * centre[0] + centre[1] * centre[1] + centre[2] * centre[2]);
+          for (auto& d : directions)
+            for (int a = 0; a < 3; ++a) d[a] = centre[a] / length + 0.01 * unit(random);
+          beamStart = std::max(0.0, length - 3 * std::abs(unit(random)) - 1);
+        }
         for (auto& d : directions) {
           const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
-          for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
+          if (!beam)
+            for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
           if (random() % 8 == 0) d[random() % 3] = 0, ++parallel;
         }
+        const double tMin = beam ? beamStart : randomStart;
         std::vector<RayHit> found(directions.size());
         tracer->traceMany(o, directions, tMax, cone, tMin, found);
         for (size_t i = 0; i < directions.size(); ++i) {
@@ -225,12 +243,14 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           ASSERT_EQ(found[i].cubeSize, e.cubeSize);
           ASSERT_EQ(found[i].axis, e.axis);
           ASSERT_EQ(found[i].normalSign, e.normalSign);
-          ASSERT_EQ(found[i].steps, e.steps);
+          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
           hits += e.hit;
+          stepsSaved += e.steps - found[i].steps;
         }
       }
       EXPECT_GT(hits, 500);
       EXPECT_GT(parallel, 500);
+      EXPECT_GT(stepsSaved, 100u);  // the shared start is taken
     }
   EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
 }

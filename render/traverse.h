@@ -91,10 +91,27 @@ class RayWalk {
   using Stack = std::array<Node, kMaxDepth>;
   explicit RayWalk(Stack& stack) : stack_(stack) {}
 
+  // A node where rays of one batch start (sharedStart() finds it): its real
+  // corner and size, and the path from the root to it, path[s] for every
+  // s >= shift being the node on it whose children are 2^s wide (the node
+  // itself is path[shift]). shift < 0: none.
+  struct SharedStart {
+    int shift = -1;
+    std::array<int64_t, 3> lo{};
+    Stack path;
+  };
+
   // Sets the ray up; false when it is over before any step (it misses the
   // box of the set voxels, or is no ray).
+  //
+  // With `shared`, a ray whose start point lies inside the shared node (by
+  // a margin far above the rounding of its plane times) begins there, with
+  // the path above it copied: the walk from the root would reach it in the
+  // same state (every node on the path is present, and the start is on
+  // one side of each of their mid-planes, whatever the rounding), only
+  // after one step per level. Its hit is the same; its steps are fewer.
   bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-             double coneSlope, double tMin) {
+             double coneSlope, double tMin, const SharedStart* shared = nullptr) {
     result_ = RayHit{};
     retrace_ = false;
     if (tree.empty() || bounds.empty()) return false;
@@ -163,6 +180,23 @@ class RayWalk {
     shift_ = depth_ - 1;
     starting_ = true;
     stack_[size_t(shift_)] = {tree.root(), tree.mask(0, tree.root())};
+    if (shared && shared->shift >= 0 && shared->shift < depth_ - 1) {
+      const int64_t size = int64_t{2} << shared->shift;
+      // Every level above the node is a child no smaller than it: no cone
+      // may stop there, or the walk from the root would have.
+      bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
+      const double margin = 1e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) +
+                                     t_ * std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}) + double(gridSize_));
+      for (int a = 0; a < 3; ++a) {
+        const double p = o[a] + t_ * d[a];
+        inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
+      }
+      if (inside) {
+        for (int s = shared->shift; s < depth_; ++s) stack_[size_t(s)] = shared->path[size_t(s)];
+        for (int a = 0; a < 3; ++a) c_[a] = flip_ >> a & 1 ? gridSize_ - size - shared->lo[a] : shared->lo[a];
+        shift_ = shared->shift;
+      }
+    }
     // A ray crosses at most 3 * 2^depth voxels, each reached through at
     // most `depth` levels: the bound only guards against a rounding loop.
     maxSteps_ = uint64_t(3 * depth_ + 3) * uint64_t(3 * gridSize_ + 3);
@@ -288,33 +322,104 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
   return walk.result();
 }
 
+// The deepest node whose cube holds every point o + tMin * d[i] (by the
+// margin RayWalk::start asks for) and lies on a path of present nodes from
+// the root: rays of a beam start near each other, and most of them can
+// begin there instead of walking down to it.
+template <class Tree>
+typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const std::array<double, 3>& o, const std::array<double, 3>* d,
+                                                size_t count, double tMin) {
+  typename RayWalk<Tree>::SharedStart shared;
+  if (tree.empty() || count == 0 || !(tMin > 0) || !std::isfinite(tMin)) return shared;
+  std::array<double, 3> lo, hi;
+  lo.fill(std::numeric_limits<double>::infinity()), hi.fill(-std::numeric_limits<double>::infinity());
+  double reach = 0;
+  for (size_t i = 0; i < count; ++i)
+    for (int a = 0; a < 3; ++a) {
+      const double p = o[a] + tMin * d[i][a];
+      lo[a] = std::min(lo[a], p), hi[a] = std::max(hi[a], p);
+      reach = std::max(reach, std::abs(d[i][a]));
+    }
+  const int depth = tree.depth();
+  const int64_t gridSize = int64_t{1} << depth;
+  // Twice the margin of RayWalk::start, so that a ray there passes its test.
+  const double margin = 2e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + tMin * reach + double(gridSize));
+  for (int a = 0; a < 3; ++a) {
+    lo[a] -= margin, hi[a] += margin;
+    if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;
+  }
+  auto ref = tree.root();
+  std::array<int64_t, 3> corner{0, 0, 0};
+  for (int shift = depth - 1; shift >= 0; --shift) {
+    const uint32_t mask = tree.mask(depth - 1 - shift, ref);
+    shared.path[size_t(shift)] = {ref, mask};
+    shared.shift = shift;
+    shared.lo = corner;
+    if (shift == 0) break;
+    // Into the child that holds the whole box, if one does and is there.
+    int octant = 0;
+    bool holds = true;
+    for (int a = 0; a < 3; ++a) {
+      const double mid = double(corner[a] + (int64_t{1} << shift));
+      if (lo[a] >= mid)
+        octant |= 1 << a;
+      else
+        holds = holds && hi[a] < mid;
+    }
+    if (!holds || !(mask >> octant & 1)) break;
+    ref = tree.child(depth - 1 - shift, ref, mask, octant);
+    for (int a = 0; a < 3; ++a) corner[a] += (octant >> a & 1) << shift;
+  }
+  return shared;
+}
+
 // The rays o + t * d[i], all from one origin with the same tMax, cone and
-// tMin, into hits[i]: the same hits as traverse() ray by ray, with kWays
+// tMin, into hits[i]: the same hits as traverse() ray by ray (in fewer
+// steps: those that start in sharedStart's node begin there), with kWays
 // walks interleaved a step at a time.
 template <class Tree, int kWays>
 void traverseMany(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d, size_t count,
                   double tMax, double coneSlope, double tMin, RayHit* hits) {
+  const auto shared = sharedStart(tree, o, d, count, tMin);
   std::array<typename RayWalk<Tree>::Stack, kWays> stacks;
   auto walks = [&]<size_t... w>(std::index_sequence<w...>) {
     return std::array<RayWalk<Tree>, kWays>{RayWalk<Tree>(stacks[w])...};
   }(std::make_index_sequence<kWays>{});
+  auto finish = [&](RayWalk<Tree>& walk, size_t i) {
+    hits[i] = walk.retrace() ? traverse(tree, bounds, o, d[i], tMax, coneSlope, 0) : walk.result();
+  };
+  if constexpr (kWays == 1) {
+    // One at a time: the walk's scalars stay in registers.
+    RayWalk<Tree>& walk = walks[0];
+    for (size_t i = 0; i < count; ++i) {
+      if (walk.start(tree, bounds, o, d[i], tMax, coneSlope, tMin, &shared)) {
+        if (walk.allMoving())
+          while (walk.template step<true>(tree)) {
+          }
+        else
+          while (walk.template step<false>(tree)) {
+          }
+      }
+      finish(walk, i);
+    }
+    return;
+  }
   std::array<size_t, kWays> ray{};
   std::array<bool, kWays> busy{};
   size_t next = 0;
-  auto finish = [&](int w) {
-    const size_t i = ray[size_t(w)];
-    hits[i] = walks[size_t(w)].retrace() ? traverse(tree, bounds, o, d[i], tMax, coneSlope, 0) : walks[size_t(w)].result();
-  };
   // The next ray that needs steps into walk w; false when none is left.
   // Rays that stop parallel to an axis are rare: they are traced alone.
   auto begin = [&](int w) {
+    RayWalk<Tree>& walk = walks[size_t(w)];
     while (next < count) {
       const size_t i = next++;
       ray[size_t(w)] = i;
-      if (!walks[size_t(w)].start(tree, bounds, o, d[i], tMax, coneSlope, tMin)) {
-        finish(w);
-      } else if (!walks[size_t(w)].allMoving()) {
-        hits[i] = traverse(tree, bounds, o, d[i], tMax, coneSlope, tMin);
+      if (!walk.start(tree, bounds, o, d[i], tMax, coneSlope, tMin, &shared)) {
+        finish(walk, i);
+      } else if (!walk.allMoving()) {
+        while (walk.template step<false>(tree)) {
+        }
+        finish(walk, i);
       } else {
         return true;
       }
@@ -326,7 +431,7 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const std::array<dou
   while (running > 0) {
     for (int w = 0; w < kWays; ++w) {
       if (!busy[size_t(w)] || walks[size_t(w)].template step<true>(tree)) continue;
-      finish(w);
+      finish(walks[size_t(w)], ray[size_t(w)]);
       if (!(busy[size_t(w)] = begin(w))) --running;
     }
   }
