@@ -217,7 +217,7 @@ class RayWalk {
   // One step: into a child, or past one. False when the walk is over.
   // kAllMoving: the ray moves along every axis (allMoving()).
   template <bool kAllMoving>
-  bool step(const Tree& tree) {
+  [[gnu::always_inline]] bool step(const Tree& tree) {  // inlined into its loop, which then keeps the walk in registers
     if (result_.steps >= maxSteps_) return false;
     ++result_.steps;
     const int shift = shift_;
@@ -281,7 +281,7 @@ class RayWalk {
   // ray is in the upper half, where it goes; later in the lower half, where
   // it comes from (and it crosses the plane next).
   template <bool kAllMoving>
-  void pickChild() {
+  [[gnu::always_inline]] void pickChild() {
     const int shift = shift_;
     const int64_t half = int64_t{1} << shift;
     const double m0 = planeTime(0, c_[0] + half), m1 = planeTime(1, c_[1] + half), m2 = planeTime(2, c_[2] + half);
