@@ -134,6 +134,7 @@ class TracingDagTree {
       const uint32_t* node = dag.interior[l].data() + word;
       const int count = std::popcount(childMaskOf(node[0]));
       const uint64_t block = used;
+      if (used + uint64_t(count) > children) throw Error(ErrorKind::Internal, "the DAG's children outnumber its words");
       if (l > 0) placed[l][word] = uint32_t(block + 1);
       used += uint64_t(count);
       for (int i = 0; i < count; ++i) {
@@ -348,7 +349,7 @@ class TreeTracer final : public Tracer {
     // a time keeps its state in registers and is faster.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
-    if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways));
+    if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }
   int depth() const override { return tree_.depth(); }
   RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax, double coneSlope,

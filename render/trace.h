@@ -18,6 +18,7 @@
 #include <string>
 
 #include "core/dag.h"
+#include "core/error.h"
 #include "formats/encodings.h"
 
 namespace svodag {
@@ -68,6 +69,7 @@ class Tracer {
   // that one ray's cache misses and chains of arithmetic overlap another's.
   virtual void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax,
                          double coneSlope, double tMin, std::span<RayHit> hits) const {
+    if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
     for (size_t i = 0; i < directions.size(); ++i) hits[i] = trace(origin, directions[i], tMax, coneSlope, tMin);
   }
   // A distance from `origin` within which no set voxel lies in the pyramid

@@ -255,6 +255,33 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
 }
 
+TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {
+  // A direction component barely above the subnormals, from far away: the
+  // plane times overflow, and a ray that only gets there at t = inf misses
+  // (no tie rule means anything there), in trace() and traceMany() alike.
+  const Dag corners = reduceToDag(buildSvo(voxelSetFromKeys(5, {mortonEncode({31, 0, 0}), mortonEncode({31, 31, 31})})));
+  const auto a = makeDagTracer(corners.view());
+  const std::array<double, 3> far = {-1e10, 0.5, 0.5}, slow = {1e-300, 0, 0};
+  EXPECT_FALSE(a->trace(far, slow).hit);
+  std::array<RayHit, 1> many;
+  a->traceMany(far, std::span(&slow, 1), kNoLimit, 0, 0, many);
+  EXPECT_FALSE(many[0].hit);
+  // A subnormal component counts as zero: the walk keeps the ray in its
+  // row y = 15 (empty), and so must a batch's shared start, though
+  // o + t * d lies past y = 16 at this t: started in the node above y = 16,
+  // the row's bits would take it to the voxel at y = 19.
+  const Dag row = reduceToDag(buildSvo(voxelSetFromKeys(5, {0, mortonEncode({11, 19, 8})})));  // (0, 0, 0) widens the box to the ray
+  for (int ways = 1; ways <= 2; ++ways) {
+    const auto b = makeDagTracer(row.view(), DagLayout::InPlace, ways);
+    const std::array<double, 3> o = {-90, 16 - 5e-7, 8.5}, d = {1e-301, 1e-309, 0};
+    const RayHit one = b->trace(o, d, kNoLimit, 0, 1e303);
+    b->traceMany(o, std::span(&d, 1), kNoLimit, 0, 1e303, many);
+    EXPECT_FALSE(one.hit);
+    EXPECT_EQ(many[0].hit, one.hit);
+    EXPECT_EQ(many[0].voxel, one.voxel);
+  }
+}
+
 TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
   // Voxels (3,4,z) and (4,3,z) touch along the edge x = y = 4; (3,3) and
   // (4,4) are empty. A ray along (1,1,0) through that edge passes between

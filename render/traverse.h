@@ -117,7 +117,11 @@ class RayWalk {
     if (tree.empty() || bounds.empty()) return false;
     depth_ = tree.depth();
     gridSize_ = int64_t{1} << depth_;
-    tMax_ = tMax, coneSlope_ = coneSlope;
+    // No time past the largest double counts: a ray whose plane times
+    // overflow (a direction component barely above the subnormals, from far
+    // away) stops where they do, a miss, instead of stepping at t = inf
+    // where no tie rule means anything.
+    tMax_ = std::min(tMax, std::numeric_limits<double>::max()), coneSlope_ = coneSlope;
     // The walk runs in a mirrored grid where no direction is negative: x ->
     // 2^depth - x on each axis the ray runs backwards along. A cube stays
     // a cube of the same grid, its octant bit on that axis flips, and the
@@ -164,7 +168,7 @@ class RayWalk {
     }
     skipped_ = tMin > t_;  // starting past where the ray enters the box
     if (skipped_) t_ = tMin, axis_ = -1;
-    if (!(t_ <= tExit) || t_ > tMax) return false;
+    if (!(t_ <= tExit) || t_ > tMax_) return false;
 
     // planeTime(a, k), the time the ray meets the plane x_a = k, is
     // (k - origin) / |d|; on an axis the ray does not move along, the
@@ -188,7 +192,7 @@ class RayWalk {
       const double margin = 1e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) +
                                      t_ * std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}) + double(gridSize_));
       for (int a = 0; a < 3; ++a) {
-        const double p = o[a] + t_ * d[a];
+        const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
         inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
       }
       if (inside) {
@@ -346,7 +350,7 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const std::arr
   const double margin = 2e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + tMin * reach + double(gridSize));
   for (int a = 0; a < 3; ++a) {
     lo[a] -= margin, hi[a] += margin;
-    if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;
+    if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;  // also: no finite start point
   }
   auto ref = tree.root();
   std::array<int64_t, 3> corner{0, 0, 0};
