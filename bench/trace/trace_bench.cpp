@@ -58,24 +58,20 @@ Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const S
 }
 
 // The DAG's primary rays the peers' way: rays and hits, no shading or
-// image (render's tiles and beams, through tracePrimaryRays); best of 3.
+// image (render's tiles and beams, through tracePrimaryRays); one frame.
 struct RaysOnly {
   double seconds = INFINITY;
   uint64_t rays = 0, hits = 0;
 };
-RaysOnly tracePrimaryOnly(const Tracer& tracer, const CameraRays& camera, int threads) {
+RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int threads) {
   struct Discard final : PixelSink {
     void pixel(int, int, int, const Vec3&, const RayHit&) override {}
   } discard;
-  RaysOnly best;
-  for (int i = 0; i < 3; ++i) {
-    PrimaryStats stats;
-    const auto start = std::chrono::steady_clock::now();
-    tracePrimaryRays(tracer, camera, {0, true, threads}, discard, &stats);
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (seconds < best.seconds) best = {seconds, stats.rays, stats.hits};
-  }
-  return best;
+  PrimaryStats stats;
+  const auto start = std::chrono::steady_clock::now();
+  tracePrimaryRays(tracer, camera, {0, true, threads}, discard, &stats);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return {seconds, stats.rays, stats.hits};
 }
 
 Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
@@ -195,26 +191,30 @@ int run(const Options& o) {
       }
       // The peers, primary rays from the same camera.
       const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
-      PeerResult embreePrimary = embree.tracePrimary(camera, transform, o.threads);
-      const PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
-      for (int i = 0; i < 2; ++i) {  // best of 3
-        const PeerResult e = embree.tracePrimary(camera, transform, o.threads);
-        if (e.seconds < embreePrimary.seconds) embreePrimary = e;
+      // The DAG and its peers take turns, best of 5 rounds each: a burst of
+      // load on this shared machine then slows one round of all of them,
+      // not all the rounds of one.
+      std::unique_ptr<VdbPeer> vdb;
+      if (depth <= o.vdbMaxDepth) vdb = std::make_unique<VdbPeer>(decodeDag(dag));
+      PeerResult embreePrimary, vdbPrimary;
+      embreePrimary.seconds = vdbPrimary.seconds = INFINITY;
+      RaysOnly inPlaceOnly, dagOnly;
+      for (int round = 0; round < 5; ++round) {
+        auto keepBest = [](auto& best, const auto& run) {
+          if (run.seconds < best.seconds) best = run;
+        };
+        keepBest(dagOnly, tracePrimaryOnce(*copiedTracer, camera, o.threads));
+        keepBest(inPlaceOnly, tracePrimaryOnce(*dagTracer, camera, o.threads));
+        keepBest(embreePrimary, embree.tracePrimary(camera, transform, o.threads));
+        if (vdb) keepBest(vdbPrimary, vdb->tracePrimary(camera, o.threads));
       }
-      const RaysOnly inPlaceOnly = tracePrimaryOnly(*dagTracer, camera, o.threads);
-      const RaysOnly dagOnly = tracePrimaryOnly(*copiedTracer, camera, o.threads);
+      const PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
       const double inPlaceRate = double(inPlaceOnly.rays) / inPlaceOnly.seconds / 1e6;
       const double dagRate = double(dagOnly.rays) / dagOnly.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
       const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
       std::string vdbCells = "- (needs the voxels decoded: past this machine's memory) | - |", vdbHits = "-";
-      if (depth <= o.vdbMaxDepth) {
-        const VdbPeer vdb(decodeDag(dag));
-        PeerResult vdbPrimary = vdb.tracePrimary(camera, o.threads);
-        for (int i = 0; i < 2; ++i) {
-          const PeerResult v = vdb.tracePrimary(camera, o.threads);
-          if (v.seconds < vdbPrimary.seconds) vdbPrimary = v;
-        }
+      if (vdb) {
         const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
         char cells[128];
         std::snprintf(cells, sizeof cells, "%.1f | **%.1f×** |", vdbRate, dagRate / vdbRate);
