@@ -189,8 +189,7 @@ class RayWalk {
       // Every level above the node is a child no smaller than it: no cone
       // may stop there, or the walk from the root would have.
       bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
-      const double margin = 1e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) +
-                                     t_ * std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}) + double(gridSize_));
+      const double margin = startMargin(o, t_, std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}), gridSize_);
       for (int a = 0; a < 3; ++a) {
         const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
         inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
@@ -212,6 +211,23 @@ class RayWalk {
   }
 
   bool allMoving() const { return allMoving_; }
+
+  // How far inside a shared start node a start point must lie: far above
+  // the rounding of every plane time that places it (about 1e-16 of the
+  // same terms).
+  static double startMargin(const std::array<double, 3>& o, double t, double reach, int64_t gridSize) {
+    return 1e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + t * reach + double(gridSize));
+  }
+
+  // Every step to the walk's end, after a start() that returned true.
+  [[gnu::always_inline]] void run(const Tree& tree) {
+    if (allMoving_)
+      while (step<true>(tree)) {
+      }
+    else
+      while (step<false>(tree)) {
+      }
+  }
   // The walk hit before crossing any plane from tMin: tMin was no bound
   // for this ray after all (rounding of its plane times, for a ray grazing
   // the nearest cube), and it must be traced again from the start.
@@ -314,14 +330,7 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
                 double coneSlope, double tMin = 0) {
   typename RayWalk<Tree>::Stack stack;
   RayWalk<Tree> walk(stack);
-  if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin)) {
-    if (walk.allMoving())
-      while (walk.template step<true>(tree)) {
-      }
-    else
-      while (walk.template step<false>(tree)) {
-      }
-  }
+  if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin)) walk.run(tree);
   if (walk.retrace()) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
   return walk.result();
 }
@@ -347,7 +356,7 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const std::arr
   const int depth = tree.depth();
   const int64_t gridSize = int64_t{1} << depth;
   // Twice the margin of RayWalk::start, so that a ray there passes its test.
-  const double margin = 2e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + tMin * reach + double(gridSize));
+  const double margin = 2 * RayWalk<Tree>::startMargin(o, tMin, reach, gridSize);
   for (int a = 0; a < 3; ++a) {
     lo[a] -= margin, hi[a] += margin;
     if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;  // also: no finite start point
@@ -396,14 +405,7 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const std::array<dou
     // One at a time: the walk's scalars stay in registers.
     RayWalk<Tree>& walk = walks[0];
     for (size_t i = 0; i < count; ++i) {
-      if (walk.start(tree, bounds, o, d[i], tMax, coneSlope, tMin, &shared)) {
-        if (walk.allMoving())
-          while (walk.template step<true>(tree)) {
-          }
-        else
-          while (walk.template step<false>(tree)) {
-          }
-      }
+      if (walk.start(tree, bounds, o, d[i], tMax, coneSlope, tMin, &shared)) walk.run(tree);
       finish(walk, i);
     }
     return;
@@ -421,8 +423,7 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const std::array<dou
       if (!walk.start(tree, bounds, o, d[i], tMax, coneSlope, tMin, &shared)) {
         finish(walk, i);
       } else if (!walk.allMoving()) {
-        while (walk.template step<false>(tree)) {
-        }
+        walk.run(tree);
         finish(walk, i);
       } else {
         return true;
