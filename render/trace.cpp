@@ -44,11 +44,11 @@ struct BrickLevels {
 // An array of words in anonymous memory asked for in 2 MB pages (where the
 // kernel grants transparent huge pages): the traversal's reads jump across
 // up to gigabytes, and with 4 kB pages nearly every read at the fine levels
-// would also miss the TLB. Zero-filled, fixed size.
+// would also miss the TLB. Zero-filled, fixed size (the owner knows it).
 class HugePageWords {
  public:
   HugePageWords() = default;
-  explicit HugePageWords(size_t count) : count_(count) {
+  explicit HugePageWords(size_t count) {
     if (count == 0) return;
     constexpr size_t kHuge = size_t{2} << 20;
     mappedBytes_ = (count * sizeof(uint64_t) + kHuge - 1) / kHuge * kHuge + kHuge;  // room to align
@@ -61,7 +61,7 @@ class HugePageWords {
   HugePageWords(HugePageWords&& other) noexcept { *this = std::move(other); }
   HugePageWords& operator=(HugePageWords&& other) noexcept {
     std::swap(mapped_, other.mapped_), std::swap(mappedBytes_, other.mappedBytes_);
-    std::swap(words_, other.words_), std::swap(count_, other.count_);
+    std::swap(words_, other.words_);
     return *this;
   }
   ~HugePageWords() {
@@ -69,13 +69,11 @@ class HugePageWords {
   }
   uint64_t& operator[](size_t i) { return words_[i]; }
   const uint64_t& operator[](size_t i) const { return words_[i]; }
-  size_t size() const { return count_; }
 
  private:
   void* mapped_ = nullptr;
   size_t mappedBytes_ = 0;
   uint64_t* words_ = nullptr;
-  size_t count_ = 0;
 };
 
 // The .svdag levels in place: a reference is a word offset in an interior

@@ -65,8 +65,10 @@ class Tracer {
                        double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
   // The rays origin + t * directions[i], all with the same tMax, cone and
   // tMin, into hits[i] (as many as directions): the same hits as trace()
-  // ray by ray. The tree tracers interleave a few rays a step at a time, so
-  // that one ray's cache misses and chains of arithmetic overlap another's.
+  // ray by ray, in as many steps or fewer. The tree tracers start the rays
+  // in the deepest node that holds all their start points, and for a DAG
+  // far larger than the cache interleave a few a step at a time, so that
+  // one ray's cache misses overlap another's steps.
   virtual void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax,
                          double coneSlope, double tMin, std::span<RayHit> hits) const {
     if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");

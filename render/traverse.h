@@ -92,7 +92,7 @@ class RayWalk {
   explicit RayWalk(Stack& stack) : stack_(stack) {}
 
   // A node where rays of one batch start (sharedStart() finds it): its real
-  // corner and size, and the path from the root to it, path[s] for every
+  // corner (it is 2^(shift+1) wide), and the path from the root to it, path[s] for every
   // s >= shift being the node on it whose children are 2^s wide (the node
   // itself is path[shift]). shift < 0: none.
   struct SharedStart {
