@@ -270,16 +270,17 @@ class RayWalk {
     // Past the empty cube: through its exit plane met first (ties: the
     // lowest axis first, so every step is to a face neighbour).
     const double e0 = planeTime(0, c0 + half), e1 = planeTime(1, c1 + half), e2 = planeTime(2, c2 + half);
-    const bool yFirst = e1 < e0;
-    const double tNearXY = yFirst ? e1 : e0;
-    const bool zFirst = e2 < tNearXY;
-    const double tNext = zFirst ? e2 : tNearXY;
+    // Chosen by arithmetic, not branches (the compiler branches on the
+    // ternary form): which plane comes first is as good as random, and a
+    // mispredicted branch costs more than the rest of the step.
+    const double tNearXY = std::min(e0, e1);  // e1 < e0 ? e1 : e0
+    const double tNext = std::min(tNearXY, e2);
     if (!(tNext <= tMax_)) return false;  // beyond the limit (or nowhere: no axis moves)
-    const bool onX = !zFirst & !yFirst, onY = !zFirst & yFirst;
-    const int64_t n0 = c0 + (onX ? half : 0), n1 = c1 + (onY ? half : 0), n2 = c2 + (zFirst ? half : 0);
+    const int64_t onZ = int64_t(e2 < tNearXY), onY = int64_t(e1 < e0) & (onZ ^ 1), onX = (onZ | onY) ^ 1;
+    const int64_t n0 = c0 + (half & -onX), n1 = c1 + (half & -onY), n2 = c2 + (half & -onZ);
     if ((n0 | n1 | n2) >> depth_) return false;  // out of the grid
     t_ = std::max(t_, tNext);
-    axis_ = zFirst ? 2 : int(yFirst);
+    axis_ = int(onY + 2 * onZ);
     starting_ = false;
     // The next cube is as wide as the highest bit in which its coordinate
     // and the empty cube's differ: the plane crossed is the mid-plane of
