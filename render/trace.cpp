@@ -4,6 +4,7 @@
 #include <bit>
 #include <cstring>
 #include <new>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -11,6 +12,7 @@
 
 #include "core/error.h"
 #include "render/traverse.h"
+#include "render/traverse_wide.h"
 
 namespace svodag {
 
@@ -68,6 +70,7 @@ class HugePageWords {
     if (mapped_) ::munmap(mapped_, mappedBytes_);
   }
   uint64_t& operator[](size_t i) { return words_[i]; }
+  const uint64_t* data() const { return words_; }
   const uint64_t& operator[](size_t i) const { return words_[i]; }
 
  private:
@@ -159,6 +162,7 @@ class TracingDagTree {
     return entry;
   }
   uint64_t bytes() const { return used_ * sizeof(uint64_t); }
+  const uint64_t* entries() const { return entries_.data(); }  // for detail::WideWalk
 
  private:
   int depth_;
@@ -346,6 +350,7 @@ class TreeTracer final : public Tracer {
     // larger than the last-level cache (tens of MB). In cache, one walk at
     // a time keeps its state in registers and is faster.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
+    if constexpr (kWide) wide_ = ways_ == 0 && __builtin_cpu_supports("avx2");
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
     if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }
@@ -359,6 +364,8 @@ class TreeTracer final : public Tracer {
     if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
     const auto* d = directions.data();
     const size_t n = directions.size();
+    if constexpr (kWide)
+      if (wide_ && coneSlope == 0) return detail::WideWalk<Tree>::run(tree_, bounds_, origin, d, n, tMax, tMin, hits.data());
     switch (ways_) {
       case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
       case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
@@ -374,11 +381,17 @@ class TreeTracer final : public Tracer {
   const VoxelBox& bounds() const override { return bounds_; }
 
  private:
+  // The tracing layout's exact rays go four at a time through the lanes of
+  // AVX2 registers (detail::WideWalk), where the processor has them and no
+  // interleave was asked for.
+  static constexpr bool kWide = std::is_same_v<Tree, TracingDagTree>;
+
   std::shared_ptr<const void> keep_;
   Tree tree_;
   VoxelBox bounds_;
   uint64_t bytes_;
   int ways_;  // rays traceMany walks at once
+  bool wide_ = false;
 };
 
 // The view of a mask-pointer DAG encoding, and its leaves when they had to

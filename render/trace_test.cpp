@@ -192,8 +192,9 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
 }
 
 TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
-  // traceMany interleaves up to four walks; each ray must come out as
-  // trace() gives it: hit, distance, voxel, face and steps. Batches share an
+  // traceMany interleaves up to four walks, or steps them in vector lanes;
+  // each ray must come out as trace() gives it: hit, distance, voxel, face
+  // and steps. Batches share an
   // origin, a limit, a cone and a start; some rays have zero components
   // (walked alone), random starts land inside voxels (traced again), and
   // narrow bundles start near the voxels they aim at, most of their rays in
@@ -202,13 +203,17 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   const Scattered scattered = scatteredVoxels(random);
   const Dag dag = reduceToDag(buildSvo(scattered.set));
   std::uniform_real_distribution<double> position(-20, 52), unit(-1, 1), start(0, 40);
+  // ways 0 is the tracer's own choice: for the tracing layout, on a
+  // processor with AVX2, four walks in the lanes of vector registers.
   for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing})
-    for (int ways = 1; ways <= 4; ++ways) {
+    for (int ways = 0; ways <= 4; ++ways) {
       const auto tracer = makeDagTracer(dag.view(), layout, ways);
       int hits = 0, parallel = 0;
       uint64_t stepsSaved = 0;
       for (int batch = 0; batch < 300; ++batch) {
-        const std::array<double, 3> o = {position(random), position(random), position(random)};
+        std::array<double, 3> o = {position(random), position(random), position(random)};
+        if (batch % 4 == 2)
+          for (double& x : o) x = std::round(x);  // on planes of the grid: the start's tie rule decides
         const double tMax = batch % 5 == 0 ? 10 + start(random) : kNoLimit;
         const double cone = batch % 7 == 0 ? 0.05 : 0;
         const double randomStart = batch % 3 == 0 ? start(random) : 0;
@@ -230,6 +235,8 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
           if (!beam)
             for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
+          if (!beam && random() % 6 == 0)  // a diagonal: its plane times tie at every corner it passes
+            for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? 1 : -1;
           if (random() % 8 == 0) d[random() % 3] = 0, ++parallel;
         }
         const double tMin = beam ? beamStart : randomStart;

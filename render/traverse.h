@@ -295,6 +295,9 @@ class RayWalk {
   }
 
  private:
+  template <class>
+  friend class WideWalk;  // render/traverse_wide.h: four walks in the lanes of vector registers
+
   double planeTime(int a, int64_t k) const { return (double(k) - base_[size_t(a)]) * scale_[size_t(a)]; }
 
   // Into the child of the node with corner c whose children are 2^shift

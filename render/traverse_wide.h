@@ -1,0 +1,311 @@
+#pragma once
+// Four ray walks at once in the lanes of AVX2 registers (internal to
+// render/; only trace.cpp includes this, and calls it where the processor
+// has AVX2).
+//
+// The walk is RayWalk's, step for step: the same plane times (the same
+// subtraction and multiplication, in the same order, never fused), the same
+// tie rules, the same count of steps, so every hit is the scalar walk's to
+// the bit. What changes is how a step is taken: each lane's step is
+// computed both ways, into the child and past it, and the lane keeps the
+// one its mask bit asks for. The scalar walk branches on that bit, which is
+// as good as random, and pays a mispredicted branch on many of its steps;
+// here there is no branch on it, and four rays share the instructions.
+//
+// The tree is the tracing layout's (TracingDagTree in trace.cpp): Ref is
+// the child's block index shifted over its 8-bit mask, a level above the
+// bricks the brick itself, and below that the 2x2x2 group's byte; entries()
+// gives the blocks. Only rays that move along all three axes and have no
+// cone are walked here (the caller sees to it); RayWalk::start sets each ray
+// up, in the node the batch shares where it can.
+#include <immintrin.h>
+
+#include <array>
+#include <cstdint>
+
+#include "render/traverse.h"
+
+namespace svodag::detail {
+
+#define SVODAG_AVX2 [[gnu::target("avx2")]]
+
+template <class Tree>
+class WideWalk {
+ public:
+  static constexpr int kLanes = 4;
+  static constexpr int kGroups = 4;  // groups of lanes stepped in turns, so that one's loads overlap the others' work
+
+  // The rays o + t * d[i], all moving along every axis or not, into
+  // hits[i], exactly as traverseMany gives them.
+  SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d,
+                              size_t count, double tMax, double tMin, RayHit* hits) {
+    WideWalk walk(tree, bounds, o, d, count, tMax, tMin, hits);
+    walk.loop();
+  }
+
+ private:
+  WideWalk(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d, size_t count,
+           double tMax, double tMin, RayHit* hits)
+      : tree_(tree), bounds_(bounds), o_(o), d_(d), count_(count), tMax_(tMax), tMin_(tMin), hits_(hits),
+        shared_(sharedStart(tree, o, d, count, tMin)), scalar_(scalarStack_) {}
+
+  // The state of the four walks: the vectors of loop() while it steps, kept
+  // here while lanes are finished and set up again.
+  struct Lanes {
+    alignas(32) int64_t c[3][kLanes];
+    alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], maxSteps[kLanes], axis[kLanes];
+    alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
+    alignas(32) double t[kLanes], tMax[kLanes], base[3][kLanes], scale[3][kLanes];
+  };
+  // The stacks, row s holding each lane's node whose children are 2^s
+  // wide; two spare rows take the writes of lanes that do not go down.
+  static constexpr int kSpareRow = kMaxDepth + 1;
+  struct Stacks {
+    alignas(32) int64_t ref[kMaxDepth + 2][kLanes];
+    alignas(32) int64_t mask[kMaxDepth + 2][kLanes];
+  };
+
+  // Finishes lane `lane`'s ray (when it has one) and starts the next ray
+  // that needs steps in it; rays the lanes cannot take are walked alone.
+  void refill(int g, int lane) {
+    if (groups_[g].lanes.busy[lane]) finish(g, lane);
+    groups_[g].lanes.busy[lane] = 0;
+    while (next_ < count_) {
+      const size_t i = next_++;
+      if (!scalar_.start(tree_, bounds_, o_, d_[i], tMax_, 0, tMin_, &shared_)) {
+        hits_[i] = scalar_.retrace() ? traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0) : scalar_.result();
+        continue;
+      }
+      if (!scalar_.allMoving()) {
+        scalar_.run(tree_);
+        hits_[i] = scalar_.retrace() ? traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0) : scalar_.result();
+        continue;
+      }
+      groups_[g].ray[size_t(lane)] = i;
+      load(g, lane);
+      return;
+    }
+  }
+
+  // The scalar walk, just started, into lane `lane`.
+  void load(int g, int lane) {
+    const RayWalk<Tree>& w = scalar_;
+    Lanes& l = groups_[g].lanes;
+    Stacks& stacks = groups_[g].stacks;
+    for (int a = 0; a < 3; ++a) {
+      l.c[a][lane] = w.c_[size_t(a)];
+      l.base[a][lane] = w.base_[size_t(a)];
+      l.scale[a][lane] = w.scale_[size_t(a)];
+    }
+    l.shift[lane] = w.shift_;
+    l.ref[lane] = int64_t(w.stack_[size_t(w.shift_)].ref);
+    l.mask[lane] = int64_t(w.stack_[size_t(w.shift_)].mask);
+    l.flip[lane] = w.flip_;
+    l.steps[lane] = int64_t(w.result_.steps);
+    l.maxSteps[lane] = int64_t(w.maxSteps_);
+    l.axis[lane] = w.axis_;
+    l.starting[lane] = w.starting_ ? -1 : 0;
+    l.skipped[lane] = w.skipped_ ? -1 : 0;
+    l.busy[lane] = -1;
+    l.t[lane] = w.t_;
+    l.tMax[lane] = w.tMax_;
+    for (int s = w.shift_; s < w.depth_; ++s) {
+      stacks.ref[s][lane] = int64_t(w.stack_[size_t(s)].ref);
+      stacks.mask[s][lane] = int64_t(w.stack_[size_t(s)].mask);
+    }
+  }
+
+  // Lane `lane` stopped: on a voxel (hit[lane]) or a miss.
+  void finish(int g, int lane) {
+    const Lanes& l = groups_[g].lanes;
+    const size_t i = groups_[g].ray[size_t(lane)];
+    RayHit hit;
+    hit.steps = uint64_t(l.steps[lane]);
+    if (l.hit[lane]) {
+      const int axis = int(l.axis[lane]);
+      if (l.skipped[lane] && axis < 0) {  // as RayWalk::retrace
+        hits_[i] = traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0);
+        return;
+      }
+      const int64_t gridSize = int64_t{1} << tree_.depth();
+      hit.hit = true;
+      hit.t = l.t[lane];
+      hit.cubeSize = 1;
+      for (int a = 0; a < 3; ++a) hit.voxel[size_t(a)] = l.flip[lane] >> a & 1 ? gridSize - 1 - l.c[a][lane] : l.c[a][lane];
+      hit.axis = axis < 0 ? 0 : axis;
+      hit.normalSign = axis < 0 ? 0 : (l.flip[lane] >> axis & 1 ? 1 : -1);
+    }
+    hits_[i] = hit;
+  }
+
+  // x as a double, for 0 <= x < 2^52 (exactly: x goes into the mantissa).
+  SVODAG_AVX2 static __m256d toDouble(__m256i x) {
+    const __m256i bits = _mm256_set1_epi64x(0x4330000000000000);  // 2^52
+    return _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(x, bits)), _mm256_set1_pd(4503599627370496.0));
+  }
+  // The set bits of x < 256.
+  SVODAG_AVX2 static __m256i bitCount8(__m256i x) {
+    x = _mm256_sub_epi64(x, _mm256_and_si256(_mm256_srli_epi64(x, 1), _mm256_set1_epi64x(0x55)));
+    x = _mm256_add_epi64(_mm256_and_si256(x, _mm256_set1_epi64x(0x33)), _mm256_and_si256(_mm256_srli_epi64(x, 2), _mm256_set1_epi64x(0x33)));
+    return _mm256_and_si256(_mm256_add_epi64(x, _mm256_srli_epi64(x, 4)), _mm256_set1_epi64x(0x0f));
+  }
+  // nonZeroBytes() of each lane.
+  SVODAG_AVX2 static __m256i nonZeroBytes4(__m256i x) {
+    const uint32_t set = ~uint32_t(_mm256_movemask_epi8(_mm256_cmpeq_epi8(x, _mm256_setzero_si256())));
+    return _mm256_setr_epi64x(set & 0xff, set >> 8 & 0xff, set >> 16 & 0xff, set >> 24);
+  }
+  SVODAG_AVX2 static __m256i pick(__m256i ifNot, __m256i ifSo, __m256i where) { return _mm256_blendv_epi8(ifNot, ifSo, where); }
+  SVODAG_AVX2 static __m256i asInts(__m256d x) { return _mm256_castpd_si256(x); }
+  SVODAG_AVX2 static __m256i loadI(const int64_t* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); }
+  SVODAG_AVX2 static void storeI(int64_t* p, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(p), v); }
+
+  SVODAG_AVX2 void loop() {
+    for (int g = 0; g < kGroups; ++g)
+      for (int lane = 0; lane < kLanes; ++lane) groups_[g].lanes.busy[lane] = 0, refill(g, lane);
+    for (;;) {
+      bool any = false;
+      for (int g = 0; g < kGroups; ++g) any = step(g) || any;
+      if (!any) return;
+    }
+  }
+
+  // One step in every lane of group g; false when none of them is busy.
+  SVODAG_AVX2 bool step(int g) {
+    Lanes& l = groups_[g].lanes;
+    Stacks& stacks = groups_[g].stacks;
+    int64_t* const busyFlags = l.busy;
+    bool idle = true;
+    for (int lane = 0; lane < kLanes; ++lane) idle = idle && !busyFlags[lane];
+    if (idle) return false;
+    const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi64x(1), two = _mm256_set1_epi64x(2);
+    const __m256i all = _mm256_set1_epi64x(-1), low8 = _mm256_set1_epi64x(0xff);
+    const __m256i laneIndex = _mm256_setr_epi64x(0, 1, 2, 3), spareRow = _mm256_set1_epi64x(kSpareRow);
+    const __m128i depth = _mm_cvtsi32_si128(tree_.depth());
+    const auto* entries = reinterpret_cast<const long long*>(tree_.entries());
+    const auto* stackRefs = reinterpret_cast<const long long*>(&stacks.ref[0][0]);
+    const auto* stackMasks = reinterpret_cast<const long long*>(&stacks.mask[0][0]);
+    {
+      __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
+      __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
+      __m256i starting = loadI(l.starting);
+      const __m256i flip = loadI(l.flip), maxSteps = loadI(l.maxSteps), busy = loadI(l.busy);
+      __m256d t = _mm256_load_pd(l.t);
+      const __m256d tMax = _mm256_load_pd(l.tMax);
+      const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]), _mm256_load_pd(l.base[2])};
+      const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]), _mm256_load_pd(l.scale[2])};
+      __m256i stopped, hitNow;
+      {
+        // As RayWalk::step, in every lane at once.
+        const __m256i over = _mm256_andnot_si256(_mm256_cmpgt_epi64(maxSteps, steps), all);
+        const __m256i live = _mm256_andnot_si256(over, busy);
+        steps = _mm256_add_epi64(steps, _mm256_and_si256(live, one));
+        const __m256i low = _mm256_or_si256(
+            _mm256_or_si256(_mm256_and_si256(_mm256_srlv_epi64(c[0], shift), one),
+                            _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[1], shift), one), 1)),
+            _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[2], shift), one), 2));
+        const __m256i bit = _mm256_xor_si256(low, flip);
+        const __m256i present = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_srlv_epi64(mask, bit), one), one);
+        const __m256i atVoxel = _mm256_cmpeq_epi64(shift, zero);
+        const __m256i half = _mm256_sllv_epi64(one, shift);
+        hitNow = _mm256_and_si256(_mm256_and_si256(present, atVoxel), live);
+        const __m256i down = _mm256_andnot_si256(atVoxel, _mm256_and_si256(present, live));
+        const __m256i pass = _mm256_andnot_si256(present, live);
+
+        // Into the child: read from the blocks above the bricks, else a
+        // byte of the brick.
+        const __m256i interior = _mm256_cmpgt_epi64(shift, one);
+        const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
+        const __m256i index = _mm256_add_epi64(_mm256_srli_epi64(ref, 8), below);
+        const __m256i entry = _mm256_mask_i64gather_epi64(zero, entries, index, _mm256_and_si256(down, interior), 8);
+        const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
+        const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
+        const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
+        __m256i cDown[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], halfDown)), base[a]), scale[a]);
+          const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, t, _CMP_LT_OQ)),
+                                                 _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, t, _CMP_EQ_OQ))));
+          cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
+        }
+        {
+          // The child onto its lane's stack (lanes that stay write a spare
+          // row), and its block asked for.
+          alignas(32) int64_t row[kLanes], value[kLanes], bits[kLanes], block[kLanes];
+          storeI(row, pick(spareRow, shiftDown, down));
+          storeI(value, child);
+          storeI(bits, childMask);
+          storeI(block, pick(zero, _mm256_srli_epi64(child, 8), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two))));
+          for (int k = 0; k < kLanes; ++k) {
+            stacks.ref[row[k]][k] = value[k];
+            stacks.mask[row[k]][k] = bits[k];
+            __builtin_prefetch(entries + block[k]);
+          }
+        }
+
+        // Past the empty cube.
+        __m256d e[3];
+        for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
+        const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
+        const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
+        const __m256i beyond = asInts(_mm256_cmp_pd(tNext, tMax, _CMP_NLE_UQ));
+        const __m256i onZ = asInts(_mm256_cmp_pd(e[2], tNearXY, _CMP_LT_OQ));
+        const __m256i onY = _mm256_andnot_si256(onZ, asInts(_mm256_cmp_pd(e[1], e[0], _CMP_LT_OQ)));
+        const __m256i onX = _mm256_xor_si256(_mm256_or_si256(onZ, onY), all);
+        const __m256i n[3] = {_mm256_add_epi64(c[0], _mm256_and_si256(half, onX)), _mm256_add_epi64(c[1], _mm256_and_si256(half, onY)),
+                              _mm256_add_epi64(c[2], _mm256_and_si256(half, onZ))};
+        const __m256i outside = _mm256_xor_si256(
+            _mm256_cmpeq_epi64(_mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero), all);
+        const __m256i ended = _mm256_or_si256(beyond, outside);
+        const __m256i passOn = _mm256_andnot_si256(ended, pass);
+        const __m256i differ = _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
+                                               _mm256_xor_si256(c[2], n[2]));
+        // The highest bit that differs: the exponent of its double.
+        const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
+        const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
+        const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
+        const __m256i refUp = _mm256_mask_i64gather_epi64(ref, stackRefs, row, passOn, 8);
+        const __m256i maskUp = _mm256_mask_i64gather_epi64(mask, stackMasks, row, passOn, 8);
+
+        // Each lane keeps the step its bit asked for.
+        for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], down), _mm256_and_si256(n[a], align), passOn);
+        shift = pick(pick(shift, shiftDown, down), up, passOn);
+        ref = pick(pick(ref, child, down), refUp, passOn);
+        mask = pick(pick(mask, childMask, down), maskUp, passOn);
+        t = _mm256_blendv_pd(t, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
+        axis = pick(axis, _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
+        starting = _mm256_andnot_si256(passOn, starting);
+        stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(pass, ended)), _mm256_and_si256(over, busy));
+      }
+      for (int a = 0; a < 3; ++a) storeI(l.c[a], c[a]);
+      storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps), storeI(l.axis, axis);
+      storeI(l.starting, starting), storeI(l.hit, hitNow);
+      _mm256_store_pd(l.t, t);
+      if (_mm256_testz_si256(stopped, stopped)) return true;
+      alignas(32) int64_t stop[kLanes];
+      storeI(stop, stopped);
+      for (int lane = 0; lane < kLanes; ++lane)
+        if (stop[lane]) refill(g, lane);
+      return true;
+    }
+  }
+
+  const Tree& tree_;
+  const VoxelBox& bounds_;
+  const std::array<double, 3>& o_;
+  const std::array<double, 3>* d_;
+  size_t count_;
+  double tMax_, tMin_;
+  RayHit* hits_;
+  typename RayWalk<Tree>::SharedStart shared_;
+  typename RayWalk<Tree>::Stack scalarStack_;
+  RayWalk<Tree> scalar_;
+  struct Group {
+    Lanes lanes;
+    Stacks stacks;
+    std::array<size_t, kLanes> ray{};
+  };
+  std::array<Group, kGroups> groups_;
+  size_t next_ = 0;
+};
+
+}  // namespace svodag::detail
