@@ -149,15 +149,29 @@ class WideWalk {
     x = _mm256_add_epi64(_mm256_and_si256(x, _mm256_set1_epi64x(0x33)), _mm256_and_si256(_mm256_srli_epi64(x, 2), _mm256_set1_epi64x(0x33)));
     return _mm256_and_si256(_mm256_add_epi64(x, _mm256_srli_epi64(x, 4)), _mm256_set1_epi64x(0x0f));
   }
-  // nonZeroBytes() of each lane.
+  // nonZeroBytes() of each lane: a bit at 8k for each non-zero byte k,
+  // moved to k by shifts of 7, 14 and 28 (the sums of which are every 7k;
+  // the bits they move elsewhere land above the low byte).
   SVODAG_AVX2 static __m256i nonZeroBytes4(__m256i x) {
-    const uint32_t set = ~uint32_t(_mm256_movemask_epi8(_mm256_cmpeq_epi8(x, _mm256_setzero_si256())));
-    return _mm256_setr_epi64x(set & 0xff, set >> 8 & 0xff, set >> 16 & 0xff, set >> 24);
+    __m256i t = _mm256_or_si256(x, _mm256_srli_epi64(x, 4));
+    t = _mm256_or_si256(t, _mm256_srli_epi64(t, 2));
+    t = _mm256_and_si256(_mm256_or_si256(t, _mm256_srli_epi64(t, 1)), _mm256_set1_epi64x(0x0101010101010101));
+    t = _mm256_or_si256(t, _mm256_srli_epi64(t, 7));
+    t = _mm256_or_si256(t, _mm256_srli_epi64(t, 14));
+    t = _mm256_or_si256(t, _mm256_srli_epi64(t, 28));
+    return _mm256_and_si256(t, _mm256_set1_epi64x(0xff));
   }
   SVODAG_AVX2 static __m256i pick(__m256i ifNot, __m256i ifSo, __m256i where) { return _mm256_blendv_epi8(ifNot, ifSo, where); }
   SVODAG_AVX2 static __m256i asInts(__m256d x) { return _mm256_castpd_si256(x); }
   SVODAG_AVX2 static __m256i loadI(const int64_t* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); }
   SVODAG_AVX2 static void storeI(int64_t* p, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(p), v); }
+  // base[index] in each lane, by four loads: this processor family's gather
+  // instruction is slower than they are.
+  SVODAG_AVX2 static __m256i load4(const int64_t* base, __m256i index) {
+    alignas(32) int64_t at[kLanes];
+    storeI(at, index);
+    return _mm256_setr_epi64x(base[at[0]], base[at[1]], base[at[2]], base[at[3]]);
+  }
 
   SVODAG_AVX2 void loop() {
     for (int g = 0; g < kGroups; ++g)
@@ -181,9 +195,9 @@ class WideWalk {
     const __m256i all = _mm256_set1_epi64x(-1), low8 = _mm256_set1_epi64x(0xff);
     const __m256i laneIndex = _mm256_setr_epi64x(0, 1, 2, 3), spareRow = _mm256_set1_epi64x(kSpareRow);
     const __m128i depth = _mm_cvtsi32_si128(tree_.depth());
-    const auto* entries = reinterpret_cast<const long long*>(tree_.entries());
-    const auto* stackRefs = reinterpret_cast<const long long*>(&stacks.ref[0][0]);
-    const auto* stackMasks = reinterpret_cast<const long long*>(&stacks.mask[0][0]);
+    const auto* entries = reinterpret_cast<const int64_t*>(tree_.entries());
+    const int64_t* stackRefs = &stacks.ref[0][0];
+    const int64_t* stackMasks = &stacks.mask[0][0];
     {
       __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
       __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
@@ -216,7 +230,7 @@ class WideWalk {
         const __m256i interior = _mm256_cmpgt_epi64(shift, one);
         const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
         const __m256i index = _mm256_add_epi64(_mm256_srli_epi64(ref, 8), below);
-        const __m256i entry = _mm256_mask_i64gather_epi64(zero, entries, index, _mm256_and_si256(down, interior), 8);
+        const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
         const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
         const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
         const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
@@ -263,8 +277,8 @@ class WideWalk {
         const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
         const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
         const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
-        const __m256i refUp = _mm256_mask_i64gather_epi64(ref, stackRefs, row, passOn, 8);
-        const __m256i maskUp = _mm256_mask_i64gather_epi64(mask, stackMasks, row, passOn, 8);
+        const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(4 * kSpareRow), laneIndex), row, passOn);
+        const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
 
         // Each lane keeps the step its bit asked for.
         for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], down), _mm256_and_si256(n[a], align), passOn);
