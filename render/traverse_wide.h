@@ -243,16 +243,21 @@ class WideWalk {
         }
         {
           // The child onto its lane's stack (lanes that stay write a spare
-          // row), and its block asked for.
-          alignas(32) int64_t row[kLanes], value[kLanes], bits[kLanes], block[kLanes];
+          // row), and its block asked for: its first and last entries, as
+          // a block of up to eight words may straddle two cache lines.
+          alignas(32) int64_t row[kLanes], value[kLanes], bits[kLanes], first[kLanes], last[kLanes];
+          const __m256i readsBlock = _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two));
+          const __m256i block = pick(zero, _mm256_srli_epi64(child, 8), readsBlock);
           storeI(row, pick(spareRow, shiftDown, down));
           storeI(value, child);
           storeI(bits, childMask);
-          storeI(block, pick(zero, _mm256_srli_epi64(child, 8), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two))));
+          storeI(first, block);
+          storeI(last, _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
           for (int k = 0; k < kLanes; ++k) {
             stacks.ref[row[k]][k] = value[k];
             stacks.mask[row[k]][k] = bits[k];
-            __builtin_prefetch(entries + block[k]);
+            __builtin_prefetch(entries + first[k]);
+            __builtin_prefetch(entries + last[k]);
           }
         }
 
