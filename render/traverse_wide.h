@@ -165,12 +165,33 @@ class WideWalk {
   SVODAG_AVX2 static __m256i asInts(__m256d x) { return _mm256_castpd_si256(x); }
   SVODAG_AVX2 static __m256i loadI(const int64_t* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); }
   SVODAG_AVX2 static void storeI(int64_t* p, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(p), v); }
+  // Lane k of v, taken out by register moves: a vector stored and read
+  // back a lane at a time waits for the store.
+  template <int k>
+  SVODAG_AVX2 static int64_t laneOf(__m256i v) {
+    return _mm256_extract_epi64(v, k);
+  }
   // base[index] in each lane, by four loads: this processor family's gather
   // instruction is slower than they are.
   SVODAG_AVX2 static __m256i load4(const int64_t* base, __m256i index) {
-    alignas(32) int64_t at[kLanes];
-    storeI(at, index);
-    return _mm256_setr_epi64x(base[at[0]], base[at[1]], base[at[2]], base[at[3]]);
+    return _mm256_setr_epi64x(base[laneOf<0>(index)], base[laneOf<1>(index)], base[laneOf<2>(index)], base[laneOf<3>(index)]);
+  }
+  // The child onto each lane's stack at `row`, its block (first and last
+  // word) asked for.
+  SVODAG_AVX2 static void push(Stacks& stacks, __m256i row, __m256i ref, __m256i mask, const int64_t* entries, __m256i first, __m256i last) {
+    pushLane<0>(stacks, row, ref, mask, entries, first, last);
+    pushLane<1>(stacks, row, ref, mask, entries, first, last);
+    pushLane<2>(stacks, row, ref, mask, entries, first, last);
+    pushLane<3>(stacks, row, ref, mask, entries, first, last);
+  }
+  template <int k>
+  SVODAG_AVX2 static void pushLane(Stacks& stacks, __m256i row, __m256i ref, __m256i mask, const int64_t* entries, __m256i first,
+                                   __m256i last) {
+    const int64_t r = laneOf<k>(row);
+    stacks.ref[r][k] = laneOf<k>(ref);
+    stacks.mask[r][k] = laneOf<k>(mask);
+    __builtin_prefetch(entries + laneOf<k>(first));
+    __builtin_prefetch(entries + laneOf<k>(last));
   }
 
   SVODAG_AVX2 void loop() {
@@ -245,20 +266,10 @@ class WideWalk {
           // The child onto its lane's stack (lanes that stay write a spare
           // row), and its block asked for: its first and last entries, as
           // a block of up to eight words may straddle two cache lines.
-          alignas(32) int64_t row[kLanes], value[kLanes], bits[kLanes], first[kLanes], last[kLanes];
           const __m256i readsBlock = _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two));
           const __m256i block = pick(zero, _mm256_srli_epi64(child, 8), readsBlock);
-          storeI(row, pick(spareRow, shiftDown, down));
-          storeI(value, child);
-          storeI(bits, childMask);
-          storeI(first, block);
-          storeI(last, _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
-          for (int k = 0; k < kLanes; ++k) {
-            stacks.ref[row[k]][k] = value[k];
-            stacks.mask[row[k]][k] = bits[k];
-            __builtin_prefetch(entries + first[k]);
-            __builtin_prefetch(entries + last[k]);
-          }
+          push(stacks, pick(spareRow, shiftDown, down), child, childMask, entries, block,
+               _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
         }
 
         // Past the empty cube.
