@@ -385,6 +385,35 @@ TEST(Trace, DeepGrids) {
     if (!h.hit) continue;
     EXPECT_EQ(h.voxel[2], base);
   }
+  // At the deepest grid, near its far corner, rays that move along every
+  // axis, all at once (the tracer's own choice: vector lanes where there
+  // are), as one at a time.
+  const int64_t corner = (int64_t{1} << kMaxDepth) - 37;
+  keys.clear();
+  for (int x = 0; x < 4; ++x)
+    for (int y = 0; y < 4; ++y)
+      for (int z = 0; z < 4; ++z)
+        if ((x + y + z) % 2 == 0) keys.push_back(mortonEncode({uint32_t(corner + x), uint32_t(corner + y), uint32_t(corner + z)}));
+  const Dag deepest = reduceToDag(buildSvo(voxelSetFromKeys(kMaxDepth, keys)));
+  const auto tracer = makeDagTracer(deepest.view(), DagLayout::Tracing);
+  const std::array<double, 3> eye = {double(corner) - 30.25, double(corner) - 20.5, double(corner) - 40};
+  std::vector<std::array<double, 3>> directions;
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) directions.push_back({30.25 + 0.5 * i - 0.1, 20.5 + 0.5 * j - 0.2, 40 + 1.0});
+  std::vector<RayHit> found(directions.size());
+  tracer->traceMany(eye, directions, kNoLimit, 0, 0, found);
+  int hits = 0;
+  for (size_t i = 0; i < directions.size(); ++i) {
+    const RayHit one = tracer->trace(eye, directions[i]);
+    ASSERT_EQ(found[i].hit, one.hit) << i;
+    EXPECT_EQ(found[i].t, one.t) << i;
+    EXPECT_EQ(found[i].voxel, one.voxel) << i;
+    EXPECT_EQ(found[i].steps, one.steps) << i;
+    EXPECT_EQ(one.hit, traceRay(deepest.view(), eye, directions[i]).hit) << i;
+    hits += one.hit;
+  }
+  EXPECT_GT(hits, 20);
+  EXPECT_LT(hits, 81);
 }
 
 }  // namespace svodag
