@@ -57,12 +57,13 @@ class WideWalk {
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], tMax[kLanes], base[3][kLanes], scale[3][kLanes];
   };
-  // The stacks, row s holding each lane's node whose children are 2^s
-  // wide; two spare rows take the writes of lanes that do not go down.
-  static constexpr int kSpareRow = kMaxDepth + 1;
+  // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
+  // a spare row takes the writes of lanes that do not go down, and is what
+  // lanes that do not go up read.
+  static constexpr int kSpareRow = kMaxDepth;
   struct Stacks {
-    alignas(32) int64_t ref[kMaxDepth + 2][kLanes];
-    alignas(32) int64_t mask[kMaxDepth + 2][kLanes];
+    alignas(32) int64_t ref[(kMaxDepth + 1) * kLanes];
+    alignas(32) int64_t mask[(kMaxDepth + 1) * kLanes];
   };
 
   // Finishes lane `lane`'s ray (when it has one) and starts the next ray
@@ -85,6 +86,18 @@ class WideWalk {
       load(g, lane);
       return;
     }
+  }
+
+  // Lane `lane` with no ray, its state defined: the steps of the other
+  // lanes compute (and throw away) a step of it too, and read its spare row.
+  void park(int g, int lane) {
+    Lanes& l = groups_[g].lanes;
+    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0;
+    l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = l.maxSteps[lane] = 0;
+    l.axis[lane] = -1;
+    l.starting[lane] = l.skipped[lane] = l.busy[lane] = l.hit[lane] = 0;
+    l.t[lane] = l.tMax[lane] = 0;
+    groups_[g].stacks.ref[kSpareRow * kLanes + lane] = groups_[g].stacks.mask[kSpareRow * kLanes + lane] = 0;
   }
 
   // The scalar walk, just started, into lane `lane`.
@@ -110,8 +123,8 @@ class WideWalk {
     l.t[lane] = w.t_;
     l.tMax[lane] = w.tMax_;
     for (int s = w.shift_; s < w.depth_; ++s) {
-      stacks.ref[s][lane] = int64_t(w.stack_[size_t(s)].ref);
-      stacks.mask[s][lane] = int64_t(w.stack_[size_t(s)].mask);
+      stacks.ref[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].ref);
+      stacks.mask[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].mask);
     }
   }
 
@@ -188,15 +201,15 @@ class WideWalk {
   SVODAG_AVX2 static void pushLane(Stacks& stacks, __m256i row, __m256i ref, __m256i mask, const int64_t* entries, __m256i first,
                                    __m256i last) {
     const int64_t r = laneOf<k>(row);
-    stacks.ref[r][k] = laneOf<k>(ref);
-    stacks.mask[r][k] = laneOf<k>(mask);
+    stacks.ref[r * kLanes + k] = laneOf<k>(ref);
+    stacks.mask[r * kLanes + k] = laneOf<k>(mask);
     __builtin_prefetch(entries + laneOf<k>(first));
     __builtin_prefetch(entries + laneOf<k>(last));
   }
 
   SVODAG_AVX2 void loop() {
     for (int g = 0; g < kGroups; ++g)
-      for (int lane = 0; lane < kLanes; ++lane) groups_[g].lanes.busy[lane] = 0, refill(g, lane);
+      for (int lane = 0; lane < kLanes; ++lane) park(g, lane), refill(g, lane);
     for (;;) {
       bool any = false;
       for (int g = 0; g < kGroups; ++g) any = step(g) || any;
@@ -217,8 +230,8 @@ class WideWalk {
     const __m256i laneIndex = _mm256_setr_epi64x(0, 1, 2, 3), spareRow = _mm256_set1_epi64x(kSpareRow);
     const __m128i depth = _mm_cvtsi32_si128(tree_.depth());
     const auto* entries = reinterpret_cast<const int64_t*>(tree_.entries());
-    const int64_t* stackRefs = &stacks.ref[0][0];
-    const int64_t* stackMasks = &stacks.mask[0][0];
+    const int64_t* stackRefs = stacks.ref;
+    const int64_t* stackMasks = stacks.mask;
     {
       __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
       __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
@@ -293,7 +306,7 @@ class WideWalk {
         const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
         const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
         const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
-        const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(4 * kSpareRow), laneIndex), row, passOn);
+        const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(kLanes * kSpareRow), laneIndex), row, passOn);
         const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
 
         // Each lane keeps the step its bit asked for.
@@ -337,5 +350,7 @@ class WideWalk {
   std::array<Group, kGroups> groups_;
   size_t next_ = 0;
 };
+
+#undef SVODAG_AVX2
 
 }  // namespace svodag::detail
