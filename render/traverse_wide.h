@@ -15,9 +15,10 @@
 // The tree is the tracing layout's (TracingDagTree in trace.cpp): Ref is
 // the child's block index shifted over its 8-bit mask, a level above the
 // bricks the brick itself, and below that the 2x2x2 group's byte; entries()
-// gives the blocks. Only rays that move along all three axes and have no
-// cone are walked here (the caller sees to it); RayWalk::start sets each ray
-// up, in the node the batch shares where it can.
+// gives the blocks. Rays with a cone are not walked here (the caller sees
+// to it). RayWalk::start sets each ray up, in the node the batch shares
+// where it can; the rare ray that does not move along all three axes is
+// then walked alone by RayWalk.
 #include <immintrin.h>
 
 #include <array>
@@ -35,8 +36,8 @@ class WideWalk {
   static constexpr int kLanes = 4;
   static constexpr int kGroups = 4;  // groups of lanes stepped in turns, so that one's loads overlap the others' work
 
-  // The rays o + t * d[i], all moving along every axis or not, into
-  // hits[i], exactly as traverseMany gives them.
+  // The rays o + t * d[i] (no cone) into hits[i], exactly as traverseMany
+  // gives them.
   SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d,
                               size_t count, double tMax, double tMin, RayHit* hits) {
     WideWalk walk(tree, bounds, o, d, count, tMax, tMin, hits);
@@ -49,8 +50,8 @@ class WideWalk {
       : tree_(tree), bounds_(bounds), o_(o), d_(d), count_(count), tMax_(tMax), tMin_(tMin), hits_(hits),
         shared_(sharedStart(tree, o, d, count, tMin)), scalar_(scalarStack_) {}
 
-  // The state of the four walks: the vectors of loop() while it steps, kept
-  // here while lanes are finished and set up again.
+  // The state of a group's four walks: loaded into vectors for each step
+  // and stored back, so that the groups can take turns.
   struct Lanes {
     alignas(32) int64_t c[3][kLanes];
     alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], maxSteps[kLanes], axis[kLanes];
