@@ -348,7 +348,8 @@ class TreeTracer final : public Tracer {
       : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes), ways_(ways) {
     // Interleaving pays where the walk waits on memory: a structure far
     // larger than the last-level cache (tens of MB). In cache, one walk at
-    // a time keeps its state in registers and is faster.
+    // a time keeps its state in registers and is faster. The wide walk
+    // (vector lanes) beats both on a beam's rays.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
     if constexpr (kWide) wide_ = ways_ == 0 && __builtin_cpu_supports("avx2");
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;

@@ -66,9 +66,10 @@ class Tracer {
   // The rays origin + t * directions[i], all with the same tMax, cone and
   // tMin, into hits[i] (as many as directions): the same hits as trace()
   // ray by ray, in as many steps or fewer. The tree tracers start the rays
-  // in the deepest node that holds all their start points, and for a DAG
-  // far larger than the cache interleave a few a step at a time, so that
-  // one ray's cache misses overlap another's steps.
+  // in the deepest node that holds all their start points, and walk several
+  // at once (makeDagTracer's `interleave`): a few a step at a time, so that
+  // one ray's cache misses overlap another's steps, or, for the tracing
+  // layout, in the lanes of vector registers.
   virtual void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax,
                          double coneSlope, double tMin, std::span<RayHit> hits) const {
     if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
@@ -98,9 +99,12 @@ class Tracer {
 // a child is one memory access instead of two or three.
 enum class DagLayout { InPlace, Tracing };
 //
-// `interleave`: how many rays traceMany() walks at once, 1 to 4; 0 picks by
-// size (4 for a DAG far larger than the last-level cache, where the walks
-// wait on memory, else 1).
+// `interleave`: how many rays traceMany() walks at once, 1 to 4, one step
+// of each in turn; 0 lets the tracer choose: for the tracing layout on a
+// processor with AVX2, exact rays go four at a time through the lanes of
+// vector registers (the same hits and steps, faster); otherwise, and for
+// rays with a cone, 4 walks in turn for a DAG far larger than the
+// last-level cache (where they wait on memory), else 1.
 std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace, int interleave = 0);
 
 // Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
