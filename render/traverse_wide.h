@@ -233,104 +233,99 @@ class WideWalk {
     const auto* entries = reinterpret_cast<const int64_t*>(tree_.entries());
     const int64_t* stackRefs = stacks.ref;
     const int64_t* stackMasks = stacks.mask;
-    {
-      __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
-      __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
-      __m256i starting = loadI(l.starting);
-      const __m256i flip = loadI(l.flip), maxSteps = loadI(l.maxSteps), busy = loadI(l.busy);
-      __m256d t = _mm256_load_pd(l.t);
-      const __m256d tMax = _mm256_load_pd(l.tMax);
-      const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]), _mm256_load_pd(l.base[2])};
-      const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]), _mm256_load_pd(l.scale[2])};
-      __m256i stopped, hitNow;
-      {
-        // As RayWalk::step, in every lane at once.
-        const __m256i over = _mm256_andnot_si256(_mm256_cmpgt_epi64(maxSteps, steps), all);
-        const __m256i live = _mm256_andnot_si256(over, busy);
-        steps = _mm256_add_epi64(steps, _mm256_and_si256(live, one));
-        const __m256i low = _mm256_or_si256(
-            _mm256_or_si256(_mm256_and_si256(_mm256_srlv_epi64(c[0], shift), one),
-                            _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[1], shift), one), 1)),
-            _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[2], shift), one), 2));
-        const __m256i bit = _mm256_xor_si256(low, flip);
-        const __m256i present = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_srlv_epi64(mask, bit), one), one);
-        const __m256i atVoxel = _mm256_cmpeq_epi64(shift, zero);
-        const __m256i half = _mm256_sllv_epi64(one, shift);
-        hitNow = _mm256_and_si256(_mm256_and_si256(present, atVoxel), live);
-        const __m256i down = _mm256_andnot_si256(atVoxel, _mm256_and_si256(present, live));
-        const __m256i pass = _mm256_andnot_si256(present, live);
+    __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
+    __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
+    __m256i starting = loadI(l.starting);
+    const __m256i flip = loadI(l.flip), maxSteps = loadI(l.maxSteps), busy = loadI(l.busy);
+    __m256d t = _mm256_load_pd(l.t);
+    const __m256d tMax = _mm256_load_pd(l.tMax);
+    const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]), _mm256_load_pd(l.base[2])};
+    const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]), _mm256_load_pd(l.scale[2])};
+    // As RayWalk::step, in every lane at once.
+    const __m256i over = _mm256_andnot_si256(_mm256_cmpgt_epi64(maxSteps, steps), all);
+    const __m256i live = _mm256_andnot_si256(over, busy);
+    steps = _mm256_add_epi64(steps, _mm256_and_si256(live, one));
+    const __m256i low = _mm256_or_si256(
+        _mm256_or_si256(_mm256_and_si256(_mm256_srlv_epi64(c[0], shift), one),
+                        _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[1], shift), one), 1)),
+        _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[2], shift), one), 2));
+    const __m256i bit = _mm256_xor_si256(low, flip);
+    const __m256i present = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_srlv_epi64(mask, bit), one), one);
+    const __m256i atVoxel = _mm256_cmpeq_epi64(shift, zero);
+    const __m256i half = _mm256_sllv_epi64(one, shift);
+    const __m256i hitNow = _mm256_and_si256(_mm256_and_si256(present, atVoxel), live);
+    const __m256i down = _mm256_andnot_si256(atVoxel, _mm256_and_si256(present, live));
+    const __m256i pass = _mm256_andnot_si256(present, live);
 
-        // Into the child: read from the blocks above the bricks, else a
-        // byte of the brick.
-        const __m256i interior = _mm256_cmpgt_epi64(shift, one);
-        const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
-        const __m256i index = _mm256_add_epi64(_mm256_srli_epi64(ref, 8), below);
-        const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
-        const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
-        const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
-        const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
-        __m256i cDown[3];
-        for (int a = 0; a < 3; ++a) {
-          const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], halfDown)), base[a]), scale[a]);
-          const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, t, _CMP_LT_OQ)),
-                                                 _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, t, _CMP_EQ_OQ))));
-          cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
-        }
-        {
-          // The child onto its lane's stack (lanes that stay write a spare
-          // row), and its block asked for: its first and last entries, as
-          // a block of up to eight words may straddle two cache lines.
-          const __m256i readsBlock = _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two));
-          const __m256i block = pick(zero, _mm256_srli_epi64(child, 8), readsBlock);
-          push(stacks, pick(spareRow, shiftDown, down), child, childMask, entries, block,
-               _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
-        }
-
-        // Past the empty cube.
-        __m256d e[3];
-        for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
-        const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
-        const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
-        const __m256i beyond = asInts(_mm256_cmp_pd(tNext, tMax, _CMP_NLE_UQ));
-        const __m256i onZ = asInts(_mm256_cmp_pd(e[2], tNearXY, _CMP_LT_OQ));
-        const __m256i onY = _mm256_andnot_si256(onZ, asInts(_mm256_cmp_pd(e[1], e[0], _CMP_LT_OQ)));
-        const __m256i onX = _mm256_xor_si256(_mm256_or_si256(onZ, onY), all);
-        const __m256i n[3] = {_mm256_add_epi64(c[0], _mm256_and_si256(half, onX)), _mm256_add_epi64(c[1], _mm256_and_si256(half, onY)),
-                              _mm256_add_epi64(c[2], _mm256_and_si256(half, onZ))};
-        const __m256i outside = _mm256_xor_si256(
-            _mm256_cmpeq_epi64(_mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero), all);
-        const __m256i ended = _mm256_or_si256(beyond, outside);
-        const __m256i passOn = _mm256_andnot_si256(ended, pass);
-        const __m256i differ = _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
-                                               _mm256_xor_si256(c[2], n[2]));
-        // The highest bit that differs: the exponent of its double.
-        const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
-        const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
-        const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
-        const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(kLanes * kSpareRow), laneIndex), row, passOn);
-        const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
-
-        // Each lane keeps the step its bit asked for.
-        for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], down), _mm256_and_si256(n[a], align), passOn);
-        shift = pick(pick(shift, shiftDown, down), up, passOn);
-        ref = pick(pick(ref, child, down), refUp, passOn);
-        mask = pick(pick(mask, childMask, down), maskUp, passOn);
-        t = _mm256_blendv_pd(t, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
-        axis = pick(axis, _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
-        starting = _mm256_andnot_si256(passOn, starting);
-        stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(pass, ended)), _mm256_and_si256(over, busy));
-      }
-      for (int a = 0; a < 3; ++a) storeI(l.c[a], c[a]);
-      storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps), storeI(l.axis, axis);
-      storeI(l.starting, starting), storeI(l.hit, hitNow);
-      _mm256_store_pd(l.t, t);
-      if (_mm256_testz_si256(stopped, stopped)) return true;
-      alignas(32) int64_t stop[kLanes];
-      storeI(stop, stopped);
-      for (int lane = 0; lane < kLanes; ++lane)
-        if (stop[lane]) refill(g, lane);
-      return true;
+    // Into the child: read from the blocks above the bricks, else a
+    // byte of the brick.
+    const __m256i interior = _mm256_cmpgt_epi64(shift, one);
+    const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
+    const __m256i index = _mm256_add_epi64(_mm256_srli_epi64(ref, 8), below);
+    const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
+    const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
+    const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
+    const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
+    __m256i cDown[3];
+    for (int a = 0; a < 3; ++a) {
+      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], halfDown)), base[a]), scale[a]);
+      const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, t, _CMP_LT_OQ)),
+                                             _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, t, _CMP_EQ_OQ))));
+      cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
     }
+    {
+      // The child onto its lane's stack (lanes that stay write a spare
+      // row), and its block asked for: its first and last entries, as
+      // a block of up to eight words may straddle two cache lines.
+      const __m256i readsBlock = _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two));
+      const __m256i block = pick(zero, _mm256_srli_epi64(child, 8), readsBlock);
+      push(stacks, pick(spareRow, shiftDown, down), child, childMask, entries, block,
+           _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
+    }
+
+    // Past the empty cube.
+    __m256d e[3];
+    for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
+    const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
+    const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
+    const __m256i beyond = asInts(_mm256_cmp_pd(tNext, tMax, _CMP_NLE_UQ));
+    const __m256i onZ = asInts(_mm256_cmp_pd(e[2], tNearXY, _CMP_LT_OQ));
+    const __m256i onY = _mm256_andnot_si256(onZ, asInts(_mm256_cmp_pd(e[1], e[0], _CMP_LT_OQ)));
+    const __m256i onX = _mm256_xor_si256(_mm256_or_si256(onZ, onY), all);
+    const __m256i n[3] = {_mm256_add_epi64(c[0], _mm256_and_si256(half, onX)), _mm256_add_epi64(c[1], _mm256_and_si256(half, onY)),
+                          _mm256_add_epi64(c[2], _mm256_and_si256(half, onZ))};
+    const __m256i outside = _mm256_xor_si256(
+        _mm256_cmpeq_epi64(_mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero), all);
+    const __m256i ended = _mm256_or_si256(beyond, outside);
+    const __m256i passOn = _mm256_andnot_si256(ended, pass);
+    const __m256i differ = _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
+                                           _mm256_xor_si256(c[2], n[2]));
+    // The highest bit that differs: the exponent of its double.
+    const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
+    const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
+    const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
+    const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(kLanes * kSpareRow), laneIndex), row, passOn);
+    const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
+
+    // Each lane keeps the step its bit asked for.
+    for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], down), _mm256_and_si256(n[a], align), passOn);
+    shift = pick(pick(shift, shiftDown, down), up, passOn);
+    ref = pick(pick(ref, child, down), refUp, passOn);
+    mask = pick(pick(mask, childMask, down), maskUp, passOn);
+    t = _mm256_blendv_pd(t, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
+    axis = pick(axis, _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
+    starting = _mm256_andnot_si256(passOn, starting);
+    const __m256i stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(pass, ended)), _mm256_and_si256(over, busy));
+    for (int a = 0; a < 3; ++a) storeI(l.c[a], c[a]);
+    storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps), storeI(l.axis, axis);
+    storeI(l.starting, starting), storeI(l.hit, hitNow);
+    _mm256_store_pd(l.t, t);
+    if (_mm256_testz_si256(stopped, stopped)) return true;
+    alignas(32) int64_t stop[kLanes];
+    storeI(stop, stopped);
+    for (int lane = 0; lane < kLanes; ++lane)
+      if (stop[lane]) refill(g, lane);
+    return true;
   }
 
   const Tree& tree_;
