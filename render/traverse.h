@@ -234,6 +234,18 @@ class RayWalk {
   bool retrace() const { return retrace_; }
   const RayHit& result() const { return result_; }
 
+  // A hit on the cube `size` wide at mirrored corner c, entered through a
+  // plane of `axis` (-1: none, the walk started in it) at time t, into
+  // `hit` (its steps stay as counted).
+  static void recordHit(RayHit& hit, const std::array<int64_t, 3>& c, int64_t size, int flip, int axis, double t, int64_t gridSize) {
+    hit.hit = true;
+    hit.t = t;
+    hit.cubeSize = size;
+    for (int a = 0; a < 3; ++a) hit.voxel[size_t(a)] = flip >> a & 1 ? gridSize - size - c[size_t(a)] : c[size_t(a)];
+    hit.axis = axis < 0 ? 0 : axis;
+    hit.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
+  }
+
   // One step: into a child, or past one. False when the walk is over.
   // kAllMoving: the ray moves along every axis (allMoving()).
   template <bool kAllMoving>
@@ -252,12 +264,7 @@ class RayWalk {
           retrace_ = true;
           return false;
         }
-        result_.hit = true;
-        result_.t = t_;
-        result_.cubeSize = half;
-        for (int a = 0; a < 3; ++a) result_.voxel[a] = flip_ >> a & 1 ? gridSize_ - half - c_[a] : c_[a];
-        result_.axis = axis_ < 0 ? 0 : axis_;
-        result_.normalSign = axis_ < 0 ? 0 : (flip_ >> axis_ & 1 ? 1 : -1);
+        recordHit(result_, c_, half, flip_, axis_, t_, gridSize_);
         return false;
       }
       const int level = depth_ - 1 - shift;

@@ -74,20 +74,20 @@ class WideWalk {
     groups_[g].lanes.busy[lane] = 0;
     while (next_ < count_) {
       const size_t i = next_++;
-      if (!scalar_.start(tree_, bounds_, o_, d_[i], tMax_, 0, tMin_, &shared_)) {
-        hits_[i] = scalar_.retrace() ? traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0) : scalar_.result();
-        continue;
+      const bool started = scalar_.start(tree_, bounds_, o_, d_[i], tMax_, 0, tMin_, &shared_);
+      if (started && scalar_.allMoving()) {
+        groups_[g].ray[size_t(lane)] = i;
+        load(g, lane);
+        return;
       }
-      if (!scalar_.allMoving()) {
-        scalar_.run(tree_);
-        hits_[i] = scalar_.retrace() ? traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0) : scalar_.result();
-        continue;
-      }
-      groups_[g].ray[size_t(lane)] = i;
-      load(g, lane);
-      return;
+      if (started) scalar_.run(tree_);
+      hits_[i] = scalar_.retrace() ? fromTheOrigin(i) : scalar_.result();
     }
   }
+
+  // Ray i traced again from t = 0: its hit came before the batch's start
+  // (RayWalk::retrace).
+  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0); }
 
   // Lane `lane` with no ray, its state defined: the steps of the other
   // lanes compute (and throw away) a step of it too, and read its spare row.
@@ -138,16 +138,11 @@ class WideWalk {
     if (l.hit[lane]) {
       const int axis = int(l.axis[lane]);
       if (l.skipped[lane] && axis < 0) {  // as RayWalk::retrace
-        hits_[i] = traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0);
+        hits_[i] = fromTheOrigin(i);
         return;
       }
-      const int64_t gridSize = int64_t{1} << tree_.depth();
-      hit.hit = true;
-      hit.t = l.t[lane];
-      hit.cubeSize = 1;
-      for (int a = 0; a < 3; ++a) hit.voxel[size_t(a)] = l.flip[lane] >> a & 1 ? gridSize - 1 - l.c[a][lane] : l.c[a][lane];
-      hit.axis = axis < 0 ? 0 : axis;
-      hit.normalSign = axis < 0 ? 0 : (l.flip[lane] >> axis & 1 ? 1 : -1);
+      RayWalk<Tree>::recordHit(hit, {l.c[0][lane], l.c[1][lane], l.c[2][lane]}, 1, int(l.flip[lane]), axis, l.t[lane],
+                               int64_t{1} << tree_.depth());
     }
     hits_[i] = hit;
   }
