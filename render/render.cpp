@@ -295,14 +295,10 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
           if (tStart == kNoLimit)
             std::fill_n(found.begin(), count, RayHit{});
           else
-            tracer.traceMany(camera.eye, std::span(directions.data(), count), kNoLimit, coneSlope, tStart, std::span(found.data(), count));
-          size_t i = 0;
-          for (int y = by; y < by1; ++y)
-            for (int x = bx; x < bx1; ++x, ++i) {
-              mySteps += found[i].steps;
-              myHits += found[i].hit;
-              sink.pixel(worker, x, y, directions[i], found[i]);
-            }
+            tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(directions.data(), count)), kNoLimit, coneSlope, tStart,
+                             std::span(found.data(), count));
+          for (size_t i = 0; i < count; ++i) mySteps += found[i].steps, myHits += found[i].hit;
+          sink.beam(worker, bx, by, bx1, by1, std::span(directions.data(), count), std::span(found.data(), count));
         }
     }
     hits += myHits, steps += mySteps, beams += myBeams, emptyBeams += myEmptyBeams;
@@ -329,7 +325,10 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
 namespace {
 
 // Shades each primary hit, tracing the shadow and AO rays the scene calls
-// for, into the image.
+// for, into the image. A beam's shadow rays are traced together (they
+// leave points near each other, in one direction), and so are each
+// pixel's AO rays (from one point): the tracer walks them in vector lanes
+// and finds the node they start in once.
 class Shader final : public PixelSink {
  public:
   struct alignas(64) Counts {  // one cache line per worker
@@ -338,48 +337,82 @@ class Shader final : public PixelSink {
   Shader(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, const CameraRays& camera, const Box& box,
          int threads, Image& image)
       : tracer(tracer), transform(transform), fx(scene.effects), camera(camera), width(scene.width), image(image),
-        light(normalize(scene.effects.light)), counts(size_t(threads)) {
+        light(normalize(scene.effects.light)), counts(size_t(threads)), scratch(size_t(threads)) {
     // Depth shading spans the occupied box as seen from the eye.
     std::tie(nearT, farT) = distancesTo(box, camera.eye);
     farT = std::max(nearT + 1, farT);
   }
 
-  void pixel(int worker, int x, int y, const Vec3& dir, const RayHit& h) override {
+  void beam(int worker, int x0, int y0, int x1, int y1, std::span<const Vec3> directions, std::span<const RayHit> hits) override {
+    Counts& mine = counts[size_t(worker)];
+    Scratch& work = scratch[size_t(worker)];
+    const size_t count = hits.size();
+    // Each hit's face normal, and the point its secondary rays leave from:
+    // the hit point, exactly on the face it entered, a little above it.
+    work.normal.resize(count), work.from.resize(count), work.sunVisible.assign(count, 1.0);
+    work.shadowFrom.clear(), work.shadowPixel.clear();
+    for (size_t i = 0; i < count; ++i) {
+      const RayHit& h = hits[i];
+      if (!h.hit) continue;
+      const size_t a = size_t(h.axis);
+      Vec3 n{0, 0, 0};
+      n[a] = h.normalSign != 0 ? double(h.normalSign) : (directions[i][a] > 0 ? -1.0 : 1.0);
+      Vec3 at = add(camera.eye, scale(directions[i], h.t));
+      if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
+      work.normal[i] = n;
+      work.from[i] = add(at, scale(n, kFaceOffset));
+      if (fx.shadowSun && dot(n, light) > 0) work.shadowFrom.push_back(work.from[i]), work.shadowPixel.push_back(i);
+    }
+    if (!work.shadowFrom.empty()) {
+      work.shadowHits.resize(work.shadowFrom.size());
+      tracer.traceMany(RayBatch(work.shadowFrom, std::span(&light, 1)), kNoLimit, 0, 0, work.shadowHits);
+      for (size_t k = 0; k < work.shadowHits.size(); ++k) {
+        mine.steps += work.shadowHits[k].steps;
+        if (work.shadowHits[k].hit) work.sunVisible[work.shadowPixel[k]] = 0;
+      }
+      mine.shadowRays += work.shadowHits.size();
+    }
+    const int bw = x1 - x0;
+    for (size_t i = 0; i < count; ++i) {
+      const int x = x0 + int(i) % bw, y = y0 + int(i) / bw;
+      shade(mine, work, x, y, hits[i], work.normal[i], work.from[i], work.sunVisible[i]);
+    }
+  }
+
+ private:
+  // Per worker, reused from beam to beam.
+  struct alignas(64) Scratch {
+    std::vector<Vec3> normal, from, shadowFrom, aoDirections;
+    std::vector<double> sunVisible;
+    std::vector<size_t> shadowPixel;
+    std::vector<RayHit> shadowHits, aoHits;
+  };
+
+  void shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, const Vec3& n, const Vec3& from, double sunVisible) {
     const size_t p = size_t(y) * size_t(width) + size_t(x);
     float* rgb = &image.rgb[p * 3];
     if (!h.hit) {
       rgb[0] = 0.11f, rgb[1] = 0.118f, rgb[2] = 0.141f;
       return;
     }
-    Counts& mine = counts[size_t(worker)];
     const size_t a = size_t(h.axis);
-    Vec3 n{0, 0, 0};
-    n[a] = h.normalSign != 0 ? double(h.normalSign) : (dir[a] > 0 ? -1.0 : 1.0);
-    // The hit point, exactly on the face it entered.
-    Vec3 at = add(camera.eye, scale(dir, h.t));
-    if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
-    const Vec3 from = add(at, scale(n, kFaceOffset));
-    double sunVisible = 1, skyVisible = 1;
-    if (fx.shadowSun && dot(n, light) > 0) {
-      ++mine.shadowRays;
-      const RayHit s = tracer.trace(from, light);
-      mine.steps += s.steps;
-      if (s.hit) sunVisible = 0;
-    }
+    double skyVisible = 1;
     if (fx.ao) {
       // Cosine-weighted directions over the hemisphere of the face.
       const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
-      int occluded = 0;
+      work.aoDirections.resize(size_t(fx.ao->samples));
       for (int i = 0; i < fx.ao->samples; ++i) {
         const uint64_t seed = (uint64_t(p) << 12 | uint64_t(i)) * 2;
         const double r = std::sqrt(uniform(seed)), phi = 2 * M_PI * uniform(seed + 1);
-        Vec3 d{0, 0, 0};
+        Vec3& d = work.aoDirections[size_t(i)];
+        d = {0, 0, 0};
         d[a] = n[a] * std::sqrt(std::max(1e-12, 1 - r * r));
         d[t1] = r * std::cos(phi), d[t2] = r * std::sin(phi);
-        const RayHit o = tracer.trace(from, d, fx.ao->radiusVoxels);
-        mine.steps += o.steps;
-        occluded += o.hit;
       }
+      work.aoHits.resize(work.aoDirections.size());
+      tracer.traceMany(RayBatch(std::span(&from, 1), work.aoDirections), fx.ao->radiusVoxels, 0, 0, work.aoHits);
+      int occluded = 0;
+      for (const RayHit& o : work.aoHits) mine.steps += o.steps, occluded += o.hit;
       mine.aoRays += uint64_t(fx.ao->samples);
       skyVisible = 1 - double(occluded) / fx.ao->samples;
     }
@@ -406,6 +439,7 @@ class Shader final : public PixelSink {
     image.alpha[p] = 1;
   }
 
+ public:
   const Tracer& tracer;
   const WorldTransform& transform;
   const Effects& fx;
@@ -415,6 +449,7 @@ class Shader final : public PixelSink {
   Vec3 light;
   double nearT = 0, farT = 1;
   std::vector<Counts> counts;
+  std::vector<Scratch> scratch;
 };
 
 }  // namespace

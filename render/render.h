@@ -108,8 +108,8 @@ CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const
 Image render(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, RenderStats* stats = nullptr);
 
 // The primary rays alone, as render() traces them: in tiles and beams
-// (Scene::beams), on `threads` threads, each pixel's ray and hit handed to
-// the sink on the thread that traced it (`worker` in [0, threads)). The
+// (Scene::beams), on `threads` threads, each beam's rays and hits handed to
+// the sink on the thread that traced them (`worker` in [0, threads)). The
 // benchmark traces the peers' way with this: rays and hits, no shading.
 struct PrimaryRays {
   double lodPixels = 0;
@@ -119,7 +119,10 @@ struct PrimaryRays {
 class PixelSink {
  public:
   virtual ~PixelSink() = default;
-  virtual void pixel(int worker, int x, int y, const Vec3& direction, const RayHit& hit) = 0;
+  // The pixels [x0, x1) x [y0, y1), row by row: their rays' directions and
+  // hits. A beam at a time, so that a sink can trace the rays its pixels
+  // call for together (their origins are near each other).
+  virtual void beam(int worker, int x0, int y0, int x1, int y1, std::span<const Vec3> directions, std::span<const RayHit> hits) = 0;
 };
 struct PrimaryStats {
   uint64_t rays = 0, hits = 0, steps = 0, beams = 0, emptyBeams = 0;

@@ -186,8 +186,8 @@ TEST(Render, ASinkThatThrowsStopsThePrimaryRaysOnEveryThread) {
   const Scene scene = lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 64);
   const CameraRays camera = cameraRays(scene, WorldTransform{}, framingBox(*tracer));
   struct Throwing final : PixelSink {
-    void pixel(int, int x, int y, const Vec3&, const RayHit&) override {
-      if (x == 40 && y == 40) throw Error(ErrorKind::Internal, "sink failed");
+    void beam(int, int x0, int y0, int x1, int y1, std::span<const Vec3>, std::span<const RayHit>) override {
+      if (x0 <= 40 && 40 < x1 && y0 <= 40 && 40 < y1) throw Error(ErrorKind::Internal, "sink failed");
     }
   } sink;
   for (int threads : {1, 2, 4}) EXPECT_THROW(tracePrimaryRays(*tracer, camera, {0, true, threads}, sink), Error) << threads;

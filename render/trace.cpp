@@ -360,18 +360,16 @@ class TreeTracer final : public Tracer {
                double tMin) const override {
     return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope, tMin);
   }
-  void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax, double coneSlope,
-                 double tMin, std::span<RayHit> hits) const override {
-    if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
-    const auto* d = directions.data();
-    const size_t n = directions.size();
+  void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const override {
+    if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
     if constexpr (kWide)
-      if (wide_ && coneSlope == 0) return detail::WideWalk<Tree>::run(tree_, bounds_, origin, d, n, tMax, tMin, hits.data());
+      if (wide_ && coneSlope == 0 && rays.size() > detail::WideWalk<Tree>::kRaysInFlight)
+        return detail::WideWalk<Tree>::run(tree_, bounds_, rays, tMax, tMin, hits.data());
     switch (ways_) {
-      case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
-      case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
-      case 3: return detail::traverseMany<Tree, 3>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
-      default: return detail::traverseMany<Tree, 4>(tree_, bounds_, origin, d, n, tMax, coneSlope, tMin, hits.data());
+      case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
+      case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
+      case 3: return detail::traverseMany<Tree, 3>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
+      default: return detail::traverseMany<Tree, 4>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
     }
   }
   double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
@@ -384,7 +382,10 @@ class TreeTracer final : public Tracer {
  private:
   // The tracing layout's exact rays go four at a time through the lanes of
   // AVX2 registers (detail::WideWalk), where the processor has them and no
-  // interleave was asked for.
+  // interleave was asked for, in batches of more rays than its lanes hold:
+  // with fewer, each lane walks one ray and then waits for the longest (a
+  // pixel's 16 AO rays, short and of unequal length, go faster one at a
+  // time).
   static constexpr bool kWide = std::is_same_v<Tree, TracingDagTree>;
 
   std::shared_ptr<const void> keep_;

@@ -10,6 +10,7 @@
 // grid plane x = k (zero x direction) belongs to the cells [k, k+1) on that
 // axis, so a ray along the face between two voxels sees one of them, and a
 // ray along an outer face of a solid sees it on one side only.
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <limits>
@@ -49,6 +50,30 @@ struct VoxelBox {
 RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction,
                 double tMax = kNoLimit);
 
+// The rays origin(i) + t * direction(i), i < size(), as traced together:
+// each of the two spans holds one element per ray, or a single one that
+// every ray shares (primary rays share the eye, shadow rays the sun's
+// direction). Both spans must outlive the batch.
+class RayBatch {
+ public:
+  RayBatch(std::span<const std::array<double, 3>> origins, std::span<const std::array<double, 3>> directions)
+      : origins_(origins.data()), directions_(directions.data()), size_(std::max(origins.size(), directions.size())),
+        originStride_(origins.size() == 1 ? 0 : 1), directionStride_(directions.size() == 1 ? 0 : 1) {
+    if (origins.empty() || directions.empty()) size_ = 0;
+    if ((origins.size() != 1 && origins.size() != size_) || (directions.size() != 1 && directions.size() != size_))
+      throw Error(ErrorKind::Internal, "RayBatch: " + std::to_string(origins.size()) + " origins for " +
+                                           std::to_string(directions.size()) + " directions");
+  }
+  size_t size() const { return size_; }
+  const std::array<double, 3>& origin(size_t i) const { return origins_[i * originStride_]; }
+  const std::array<double, 3>& direction(size_t i) const { return directions_[i * directionStride_]; }
+
+ private:
+  const std::array<double, 3>* origins_;
+  const std::array<double, 3>* directions_;
+  size_t size_, originStride_, directionStride_;
+};
+
 // One structure to trace, whatever its encoding: the renderer takes this.
 class Tracer {
  public:
@@ -63,17 +88,17 @@ class Tracer {
   // at: coneSlope times the farthest hit).
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
                        double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
-  // The rays origin + t * directions[i], all with the same tMax, cone and
-  // tMin, into hits[i] (as many as directions): the same hits as trace()
-  // ray by ray, in as many steps or fewer. The tree tracers start the rays
-  // in the deepest node that holds all their start points, and walk several
-  // at once (makeDagTracer's `interleave`): a few a step at a time, so that
-  // one ray's cache misses overlap another's steps, or, for the tracing
-  // layout, in the lanes of vector registers.
-  virtual void traceMany(const std::array<double, 3>& origin, std::span<const std::array<double, 3>> directions, double tMax,
-                         double coneSlope, double tMin, std::span<RayHit> hits) const {
-    if (hits.size() < directions.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
-    for (size_t i = 0; i < directions.size(); ++i) hits[i] = trace(origin, directions[i], tMax, coneSlope, tMin);
+  // The rays of a batch, all with the same tMax, cone and tMin, into
+  // hits[i] (one per ray): the same hits and steps as trace() ray by ray.
+  // The tree tracers find once the deepest node that holds all the rays'
+  // start points (each ray goes on down from there), and walk several at once
+  // (makeDagTracer's `interleave`): a few a step at a time, so that one
+  // ray's cache misses overlap another's steps, or, for the tracing layout,
+  // in the lanes of vector registers. Rays that start near each other gain
+  // most: a beam of primary rays, or the shadow rays from its hits.
+  virtual void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const {
+    if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+    for (size_t i = 0; i < rays.size(); ++i) hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
   }
   // A distance from `origin` within which no set voxel lies in the pyramid
   // spanned by the four unit directions `corners` (in order around it),

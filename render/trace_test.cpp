@@ -194,11 +194,13 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
 TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   // traceMany interleaves up to four walks, or steps them in vector lanes;
   // each ray must come out as trace() gives it: hit, distance, voxel, face
-  // and steps. Batches share an
-  // origin, a limit, a cone and a start; some rays have zero components
-  // (walked alone), random starts land inside voxels (traced again), and
-  // narrow bundles start near the voxels they aim at, most of their rays in
-  // a node deep down that the batch shares.
+  // and steps. Batches share a limit, a cone and a start, and most share
+  // an origin; some rays have zero components (walked alone), random
+  // starts land inside voxels (traced again), and narrow bundles start near
+  // the voxels they aim at, most of their rays in a node deep down that the
+  // batch shares. Other batches start each ray from its own origin just off
+  // a voxel's face, as shadow and AO rays leave a beam's hits, some of them
+  // all in one direction (the sun's).
   std::mt19937_64 random(777);
   const Scattered scattered = scatteredVoxels(random);
   const Dag dag = reduceToDag(buildSvo(scattered.set));
@@ -208,8 +210,7 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing})
     for (int ways = 0; ways <= 4; ++ways) {
       const auto tracer = makeDagTracer(dag.view(), layout, ways);
-      int hits = 0, parallel = 0;
-      uint64_t stepsSaved = 0;
+      int hits = 0, parallel = 0, ownOriginHits = 0;
       for (int batch = 0; batch < 300; ++batch) {
         std::array<double, 3> o = {position(random), position(random), position(random)};
         if (batch % 4 == 2)
@@ -240,24 +241,39 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           if (random() % 8 == 0) d[random() % 3] = 0, ++parallel;
         }
         const double tMin = beam ? beamStart : randomStart;
-        std::vector<RayHit> found(directions.size());
-        tracer->traceMany(o, directions, tMax, cone, tMin, found);
-        for (size_t i = 0; i < directions.size(); ++i) {
-          const RayHit e = tracer->trace(o, directions[i], tMax, cone, tMin);
+        std::vector<std::array<double, 3>> origins{o};
+        if (batch % 6 == 4) {
+          origins.resize(directions.size());
+          // Half the batches from the block of voxels (they share a node),
+          // half from anywhere.
+          const bool block = batch % 12 == 10;
+          for (auto& from : origins) {
+            const auto& v = block ? scattered.voxels[60 + size_t(random() % 108)] : scattered.voxels[size_t(random() % scattered.voxels.size())];
+            const int axis = int(random() % 3), side = int(random() % 2);
+            for (int a = 0; a < 3; ++a) from[a] = double(v[a]) + 0.5 + 0.49 * unit(random);
+            from[axis] = double(v[axis] + side) + (side ? 1 : -1) * (random() % 3 == 0 ? 0.0 : 1e-4);  // on the face: its tie rule
+          }
+          if (batch % 12 == 4) directions.resize(1);
+        }
+        const RayBatch rays(origins, directions);
+        std::vector<RayHit> found(rays.size());
+        tracer->traceMany(rays, tMax, cone, tMin, found);
+        for (size_t i = 0; i < rays.size(); ++i) {
+          const RayHit e = tracer->trace(rays.origin(i), rays.direction(i), tMax, cone, tMin);
           ASSERT_EQ(found[i].hit, e.hit) << batch << " " << i;
           ASSERT_EQ(found[i].t, e.t);
           ASSERT_EQ(found[i].voxel, e.voxel);
           ASSERT_EQ(found[i].cubeSize, e.cubeSize);
           ASSERT_EQ(found[i].axis, e.axis);
           ASSERT_EQ(found[i].normalSign, e.normalSign);
-          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
+          ASSERT_EQ(found[i].steps, e.steps);
           hits += e.hit;
-          stepsSaved += e.steps - found[i].steps;
+          if (origins.size() > 1) ownOriginHits += e.hit;
         }
       }
       EXPECT_GT(hits, 500);
       EXPECT_GT(parallel, 500);
-      EXPECT_GT(stepsSaved, 100u);  // the shared start is taken
+      EXPECT_GT(ownOriginHits, 50);
     }
   EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
 }
@@ -271,7 +287,7 @@ TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {
   const std::array<double, 3> far = {-1e10, 0.5, 0.5}, slow = {1e-300, 0, 0};
   EXPECT_FALSE(a->trace(far, slow).hit);
   std::array<RayHit, 1> many;
-  a->traceMany(far, std::span(&slow, 1), kNoLimit, 0, 0, many);
+  a->traceMany(RayBatch(std::span(&far, 1), std::span(&slow, 1)), kNoLimit, 0, 0, many);
   EXPECT_FALSE(many[0].hit);
   // A subnormal component counts as zero: the walk keeps the ray in its
   // row y = 15 (empty), and so must a batch's shared start, though
@@ -282,7 +298,7 @@ TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {
     const auto b = makeDagTracer(row.view(), DagLayout::InPlace, ways);
     const std::array<double, 3> o = {-90, 16 - 5e-7, 8.5}, d = {1e-301, 1e-309, 0};
     const RayHit one = b->trace(o, d, kNoLimit, 0, 1e303);
-    b->traceMany(o, std::span(&d, 1), kNoLimit, 0, 1e303, many);
+    b->traceMany(RayBatch(std::span(&o, 1), std::span(&d, 1)), kNoLimit, 0, 1e303, many);
     EXPECT_FALSE(one.hit);
     EXPECT_EQ(many[0].hit, one.hit);
     EXPECT_EQ(many[0].voxel, one.voxel);
@@ -401,7 +417,7 @@ TEST(Trace, DeepGrids) {
   for (int i = 0; i < 9; ++i)
     for (int j = 0; j < 9; ++j) directions.push_back({30.25 + 0.5 * i - 0.1, 20.5 + 0.5 * j - 0.2, 40 + 1.0});
   std::vector<RayHit> found(directions.size());
-  tracer->traceMany(eye, directions, kNoLimit, 0, 0, found);
+  tracer->traceMany(RayBatch(std::span(&eye, 1), directions), kNoLimit, 0, 0, found);
   int hits = 0;
   for (size_t i = 0; i < directions.size(); ++i) {
     const RayHit one = tracer->trace(eye, directions[i]);
@@ -414,6 +430,18 @@ TEST(Trace, DeepGrids) {
   }
   EXPECT_GT(hits, 20);
   EXPECT_LT(hits, 81);
+  // A ray that leaves a voxel's face (as shadow and AO rays do), 21 levels
+  // down, starts next to it, in its 2x2x2 group: two steps through empty
+  // voxels, two down into the next brick's group, one onto the voxel, not
+  // one more per level on the way down from the root.
+  const std::array<double, 3> nextTo = {double(corner) + 0.5, double(corner) + 1.5, double(corner) - 1e-4};
+  const auto inPlace = makeDagTracer(deepest.view());
+  for (const Tracer* t : {tracer.get(), inPlace.get()}) {
+    const RayHit h = t->trace(nextTo, {0, 0, 1});
+    ASSERT_TRUE(h.hit);
+    EXPECT_EQ(h.voxel, (std::array<int64_t, 3>{corner, corner + 1, corner + 1}));  // (corner, corner + 1, corner) is empty
+    EXPECT_EQ(h.steps, 5u);
+  }
 }
 
 }  // namespace svodag

@@ -35,20 +35,19 @@ class WideWalk {
  public:
   static constexpr int kLanes = 4;
   static constexpr int kGroups = 4;  // groups of lanes stepped in turns, so that one's loads overlap the others' work
+  static constexpr size_t kRaysInFlight = kLanes * kGroups;
 
-  // The rays o + t * d[i] (no cone) into hits[i], exactly as traverseMany
+  // The rays of a batch (no cone) into hits[i], exactly as traverseMany
   // gives them.
-  SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d,
-                              size_t count, double tMax, double tMin, RayHit* hits) {
-    WideWalk walk(tree, bounds, o, d, count, tMax, tMin, hits);
+  SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin, RayHit* hits) {
+    WideWalk walk(tree, bounds, rays, tMax, tMin, hits);
     walk.loop();
   }
 
  private:
-  WideWalk(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>* d, size_t count,
-           double tMax, double tMin, RayHit* hits)
-      : tree_(tree), bounds_(bounds), o_(o), d_(d), count_(count), tMax_(tMax), tMin_(tMin), hits_(hits),
-        shared_(sharedStart(tree, o, d, count, tMin)), scalar_(scalarStack_) {}
+  WideWalk(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin, RayHit* hits)
+      : tree_(tree), bounds_(bounds), rays_(rays), tMax_(tMax), tMin_(tMin), hits_(hits), shared_(sharedStart(tree, rays, tMin)),
+        scalar_(scalarStack_) {}
 
   // The state of a group's four walks: loaded into vectors for each step
   // and stored back, so that the groups can take turns.
@@ -72,9 +71,9 @@ class WideWalk {
   void refill(int g, int lane) {
     if (groups_[g].lanes.busy[lane]) finish(g, lane);
     groups_[g].lanes.busy[lane] = 0;
-    while (next_ < count_) {
+    while (next_ < rays_.size()) {
       const size_t i = next_++;
-      const bool started = scalar_.start(tree_, bounds_, o_, d_[i], tMax_, 0, tMin_, &shared_);
+      const bool started = scalar_.start(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, tMin_, &shared_);
       if (started && scalar_.allMoving()) {
         groups_[g].ray[size_t(lane)] = i;
         load(g, lane);
@@ -87,7 +86,7 @@ class WideWalk {
 
   // Ray i traced again from t = 0: its hit came before the batch's start
   // (RayWalk::retrace).
-  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, o_, d_[i], tMax_, 0, 0); }
+  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, 0); }
 
   // Lane `lane` with no ray, its state defined: the steps of the other
   // lanes compute (and throw away) a step of it too, and read its spare row.
@@ -325,9 +324,7 @@ class WideWalk {
 
   const Tree& tree_;
   const VoxelBox& bounds_;
-  const std::array<double, 3>& o_;
-  const std::array<double, 3>* d_;
-  size_t count_;
+  const RayBatch& rays_;
   double tMax_, tMin_;
   RayHit* hits_;
   typename RayWalk<Tree>::SharedStart shared_;

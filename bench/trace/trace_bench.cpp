@@ -65,7 +65,7 @@ struct RaysOnly {
 };
 RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int threads) {
   struct Discard final : PixelSink {
-    void pixel(int, int, int, const Vec3&, const RayHit&) override {}
+    void beam(int, int, int, int, int, std::span<const Vec3>, std::span<const RayHit>) override {}
   } discard;
   PrimaryStats stats;
   const auto start = std::chrono::steady_clock::now();
