@@ -89,9 +89,10 @@ class Tracer {
   virtual RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
                        double tMax = kNoLimit, double coneSlope = 0, double tMin = 0) const = 0;
   // The rays of a batch, all with the same tMax, cone and tMin, into
-  // hits[i] (one per ray): the same hits and steps as trace() ray by ray.
-  // The tree tracers find once the deepest node that holds all the rays'
-  // start points (each ray goes on down from there), and walk several at once
+  // hits[i] (one per ray): the same hits as trace() ray by ray, in as many
+  // steps or fewer. The tree tracers start the rays in the deepest node
+  // that holds all their start points (for a pixel's AO rays, the node
+  // beside the voxel they leave), and walk several at once
   // (makeDagTracer's `interleave`): a few a step at a time, so that one
   // ray's cache misses overlap another's steps, or, for the tracing layout,
   // in the lanes of vector registers. Rays that start near each other gain

@@ -211,6 +211,7 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
     for (int ways = 0; ways <= 4; ++ways) {
       const auto tracer = makeDagTracer(dag.view(), layout, ways);
       int hits = 0, parallel = 0, ownOriginHits = 0;
+      uint64_t stepsSaved = 0, ownOriginStepsSaved = 0;
       for (int batch = 0; batch < 300; ++batch) {
         std::array<double, 3> o = {position(random), position(random), position(random)};
         if (batch % 4 == 2)
@@ -266,14 +267,17 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           ASSERT_EQ(found[i].cubeSize, e.cubeSize);
           ASSERT_EQ(found[i].axis, e.axis);
           ASSERT_EQ(found[i].normalSign, e.normalSign);
-          ASSERT_EQ(found[i].steps, e.steps);
+          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
           hits += e.hit;
-          if (origins.size() > 1) ownOriginHits += e.hit;
+          stepsSaved += e.steps - found[i].steps;
+          if (origins.size() > 1) ownOriginHits += e.hit, ownOriginStepsSaved += e.steps - found[i].steps;
         }
       }
       EXPECT_GT(hits, 500);
       EXPECT_GT(parallel, 500);
+      EXPECT_GT(stepsSaved, 100u);  // the shared start is taken
       EXPECT_GT(ownOriginHits, 50);
+      EXPECT_GT(ownOriginStepsSaved, 10u);  // also by rays from their own origins
     }
   EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
 }
@@ -403,7 +407,8 @@ TEST(Trace, DeepGrids) {
   }
   // At the deepest grid, near its far corner, rays that move along every
   // axis, all at once (the tracer's own choice: vector lanes where there
-  // are), as one at a time.
+  // are), as one at a time and as the scalar walk takes them together
+  // (from the node that holds the eye: the same steps).
   const int64_t corner = (int64_t{1} << kMaxDepth) - 37;
   keys.clear();
   for (int x = 0; x < 4; ++x)
@@ -417,28 +422,35 @@ TEST(Trace, DeepGrids) {
   for (int i = 0; i < 9; ++i)
     for (int j = 0; j < 9; ++j) directions.push_back({30.25 + 0.5 * i - 0.1, 20.5 + 0.5 * j - 0.2, 40 + 1.0});
   std::vector<RayHit> found(directions.size());
-  tracer->traceMany(RayBatch(std::span(&eye, 1), directions), kNoLimit, 0, 0, found);
+  const RayBatch rays(std::span(&eye, 1), directions);
+  tracer->traceMany(rays, kNoLimit, 0, 0, found);
+  std::vector<RayHit> scalar(directions.size());
+  makeDagTracer(deepest.view(), DagLayout::Tracing, 1)->traceMany(rays, kNoLimit, 0, 0, scalar);
   int hits = 0;
   for (size_t i = 0; i < directions.size(); ++i) {
     const RayHit one = tracer->trace(eye, directions[i]);
     ASSERT_EQ(found[i].hit, one.hit) << i;
     EXPECT_EQ(found[i].t, one.t) << i;
     EXPECT_EQ(found[i].voxel, one.voxel) << i;
-    EXPECT_EQ(found[i].steps, one.steps) << i;
+    EXPECT_EQ(found[i].steps, scalar[i].steps) << i;
+    EXPECT_LT(found[i].steps, one.steps) << i;  // the way down to the eye's node is not walked
     EXPECT_EQ(one.hit, traceRay(deepest.view(), eye, directions[i]).hit) << i;
     hits += one.hit;
   }
   EXPECT_GT(hits, 20);
   EXPECT_LT(hits, 81);
-  // A ray that leaves a voxel's face (as shadow and AO rays do), 21 levels
-  // down, starts next to it, in its 2x2x2 group: two steps through empty
-  // voxels, two down into the next brick's group, one onto the voxel, not
-  // one more per level on the way down from the root.
+  // Rays that leave a voxel's face together (as a pixel's AO rays do), 21
+  // levels down, start next to it, in its 2x2x2 group: two steps through
+  // empty voxels, two down into the next brick's group, one onto the voxel,
+  // not one more per level on the way down from the root.
   const std::array<double, 3> nextTo = {double(corner) + 0.5, double(corner) + 1.5, double(corner) - 1e-4};
   const auto inPlace = makeDagTracer(deepest.view());
   for (const Tracer* t : {tracer.get(), inPlace.get()}) {
-    const RayHit h = t->trace(nextTo, {0, 0, 1});
+    const std::array<double, 3> up = {0, 0, 1};
+    RayHit h;
+    t->traceMany(RayBatch(std::span(&nextTo, 1), std::span(&up, 1)), kNoLimit, 0, 0, std::span(&h, 1));
     ASSERT_TRUE(h.hit);
+    EXPECT_EQ(h.voxel, t->trace(nextTo, up).voxel);
     EXPECT_EQ(h.voxel, (std::array<int64_t, 3>{corner, corner + 1, corner + 1}));  // (corner, corner + 1, corner) is empty
     EXPECT_EQ(h.steps, 5u);
   }

@@ -104,16 +104,12 @@ class RayWalk {
   // Sets the ray up; false when it is over before any step (it misses the
   // box of the set voxels, or is no ray).
   //
-  // The walk begins in the deepest present node whose cube holds the start
-  // point by a margin far above the rounding of its plane times, found by
-  // comparing the point with the mid-planes on the way down: the walk from
-  // the root would reach that node in the same state (every node on the
-  // path is present, and the start is on one side of each of their
-  // mid-planes, whatever the rounding), only after one step per level.
-  // The hit is the same, in fewer steps: a shadow or AO ray leaving a
-  // voxel's face begins beside it. With `shared`, a ray whose start point
-  // lies inside the shared node goes down from there, with the path above
-  // it copied instead of read again.
+  // With `shared`, a ray whose start point lies inside the shared node (by
+  // a margin far above the rounding of its plane times) begins there, with
+  // the path above it copied: the walk from the root would reach it in the
+  // same state (every node on the path is present, and the start is on
+  // one side of each of their mid-planes, whatever the rounding), only
+  // after one step per level. Its hit is the same; its steps are fewer.
   bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
              double coneSlope, double tMin, const SharedStart* shared = nullptr) {
     result_ = RayHit{};
@@ -188,49 +184,22 @@ class RayWalk {
     shift_ = depth_ - 1;
     starting_ = true;
     stack_[size_t(shift_)] = {tree.root(), tree.mask(0, tree.root())};
-    // The start point, where the walk has it (a subnormal component counts
-    // as 0), and how far from a plane it must lie to be on one side of it
-    // whatever the rounding of the plane's time.
-    std::array<double, 3> p;
-    for (int a = 0; a < 3; ++a) p[a] = moving[a] ? o[a] + t_ * d[a] : o[a];
-    const double margin = startMargin(o, t_, std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}), gridSize_);
-    std::array<int64_t, 3> corner{0, 0, 0};  // the real corner of the node stack_[shift_]
     if (shared && shared->shift >= 0 && shared->shift < depth_ - 1) {
       const int64_t size = int64_t{2} << shared->shift;
       // Every level above the node is a child no smaller than it: no cone
       // may stop there, or the walk from the root would have.
       bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
-      for (int a = 0; a < 3; ++a) inside = inside && p[a] >= double(shared->lo[a]) + margin && p[a] <= double(shared->lo[a] + size) - margin;
+      const double margin = startMargin(o, t_, std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}), gridSize_);
+      for (int a = 0; a < 3; ++a) {
+        const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
+        inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
+      }
       if (inside) {
         for (int s = shared->shift; s < depth_; ++s) stack_[size_t(s)] = shared->path[size_t(s)];
-        corner = shared->lo;
+        for (int a = 0; a < 3; ++a) c_[a] = flip_ >> a & 1 ? gridSize_ - size - shared->lo[a] : shared->lo[a];
         shift_ = shared->shift;
       }
     }
-    // Then down through the present children that hold the start point by
-    // the margin (and that no cone stops at), as the walk would go, one
-    // step per level: a shadow or AO ray leaving a voxel's face starts next
-    // to it instead of walking down from the root.
-    while (shift_ > 0) {
-      const int64_t half = int64_t{1} << shift_;
-      bool clear = !(coneSlope > 0 && double(half) <= coneSlope * t_);
-      int octant = 0;
-      for (int a = 0; a < 3; ++a) {
-        const double mid = double(corner[a] + half);
-        if (p[a] >= mid + margin)
-          octant |= 1 << a;
-        else
-          clear = clear && p[a] <= mid - margin;
-      }
-      const Node node = stack_[size_t(shift_)];
-      if (!clear || !(node.mask >> octant & 1)) break;
-      const int level = depth_ - 1 - shift_;
-      const Ref child = tree.child(level, node.ref, node.mask, octant);
-      stack_[size_t(shift_ - 1)] = {child, tree.mask(level + 1, child)};
-      for (int a = 0; a < 3; ++a) corner[a] += (octant >> a & 1) * half;
-      --shift_;
-    }
-    for (int a = 0; a < 3; ++a) c_[a] = flip_ >> a & 1 ? gridSize_ - (int64_t{2} << shift_) - corner[a] : corner[a];
     // A ray crosses at most 3 * 2^depth voxels, each reached through at
     // most `depth` levels: the bound only guards against a rounding loop.
     maxSteps_ = uint64_t(3 * depth_ + 3) * uint64_t(3 * gridSize_ + 3);
@@ -434,8 +403,8 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
 }
 
 // The rays of a batch, all with the same tMax, cone and tMin, into
-// hits[i]: the same hits and steps as traverse() ray by ray (those that
-// start in sharedStart's node go down from there), with kWays walks
+// hits[i]: the same hits as traverse() ray by ray (in fewer steps: those
+// that start in sharedStart's node begin there), with kWays walks
 // interleaved a step at a time.
 template <class Tree, int kWays>
 void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double coneSlope, double tMin,

@@ -74,6 +74,39 @@ RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int th
   return {seconds, stats.rays, stats.hits};
 }
 
+// Steps per primary hit as the renderer traces them (from the beam's
+// bound), from the eye, and from a start that only an oracle knows: a
+// distance before each ray's own hit. How many steps a tighter start bound
+// could save; no ray starts past its hit, so every hit must stay the same.
+std::string stepsRow(const Tracer& tracer, const CameraRays& camera) {
+  struct Hits final : PixelSink {
+    std::vector<std::pair<Vec3, RayHit>> found;
+    void beam(int, int, int, int, int, std::span<const Vec3> directions, std::span<const RayHit> hits) override {
+      for (size_t i = 0; i < hits.size(); ++i)
+        if (hits[i].hit) found.emplace_back(directions[i], hits[i]);
+    }
+  } sink;
+  tracePrimaryRays(tracer, camera, {0, true, 1}, sink);
+  const double before[] = {-1, 256, 64, 16};  // -1: from the eye
+  std::string row;
+  uint64_t differ = 0, beamSteps = 0;
+  for (const auto& [d, h] : sink.found) beamSteps += h.steps;
+  char text[64];
+  std::snprintf(text, sizeof text, " %.1f |", double(beamSteps) / double(sink.found.size()));
+  row += text;
+  for (double b : before) {
+    uint64_t steps = 0;
+    for (const auto& [d, h] : sink.found) {
+      const RayHit r = tracer.trace(camera.eye, d, kNoLimit, 0, b < 0 ? 0 : std::max(0.0, h.t - b));
+      steps += r.steps;
+      differ += r.hit != h.hit || r.voxel != h.voxel;
+    }
+    std::snprintf(text, sizeof text, " %.1f |", double(steps) / double(sink.found.size()));
+    row += text;
+  }
+  return row + " " + std::to_string(differ) + " |";
+}
+
 Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
   Scene scene;
   scene.width = scene.height = o.size;
@@ -110,7 +143,7 @@ std::string mega(double bytes) {
 
 int run(const Options& o) {
   std::filesystem::create_directories(o.cache);
-  std::string speedRows, peerRows, effectRows;
+  std::string speedRows, peerRows, effectRows, stepRows;
   for (const std::string& scan : o.scans) {
     const std::string name = std::filesystem::path(scan).stem().string();
     const TriangleMesh mesh = readMesh(scan);
@@ -209,6 +242,7 @@ int run(const Options& o) {
         if (vdb) keepBest(vdbPrimary, vdb->tracePrimary(camera, o.threads));
       }
       const PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
+      stepRows += "| " + grid + " |" + stepsRow(*copiedTracer, camera) + "\n";
       const double inPlaceRate = double(inPlaceOnly.rays) / inPlaceOnly.seconds / 1e6;
       const double dagRate = double(dagOnly.rays) / dagOnly.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
@@ -240,7 +274,13 @@ int run(const Options& o) {
   std::printf("| scan | grid | DAG Mrays/s | in place | frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
               "|---|---|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
   std::printf("## What each effect costs (DAG, time per frame)\n\n");
-  std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s", effectRows.c_str());
+  std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s\n", effectRows.c_str());
+  std::printf("## Steps per primary hit, and what a tighter start would save\n\n");
+  std::printf("The tracing layout's primary rays that hit: their steps as the renderer traces them (from the beam's bound),\n"
+              "from the eye, and from a start only an oracle knows, 256, 64 or 16 voxels before each ray's own hit. The\n"
+              "last column counts hits that came out different (none should).\n\n");
+  std::printf("| scan | grid | from the beam's bound | from the eye | 256 before the hit | 64 before | 16 before | hits that differ |\n"
+              "|---|---|---|---|---|---|---|---|\n%s", stepRows.c_str());
   return 0;
 }
 
