@@ -325,10 +325,10 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
 namespace {
 
 // Shades each primary hit, tracing the shadow and AO rays the scene calls
-// for, into the image. A beam's shadow rays are traced together (they
-// leave points near each other, in one direction), and so are each
-// pixel's AO rays (from one point): the tracer walks them in vector lanes
-// and finds the node they start in once.
+// for, into the image. A beam's shadow rays are traced as one batch (they
+// leave points near each other, in one direction: the tracer walks them
+// in vector lanes), and so are each pixel's AO rays (they leave one point,
+// and start in the node beside it, found once for all of them).
 class Shader final : public PixelSink {
  public:
   struct alignas(64) Counts {  // one cache line per worker

@@ -78,6 +78,8 @@ RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int th
 // bound), from the eye, and from a start that only an oracle knows: a
 // distance before each ray's own hit. How many steps a tighter start bound
 // could save; no ray starts past its hit, so every hit must stay the same.
+// Every ray starts in the deepest node that holds its start point (its
+// batch's shared start), so only the bound differs.
 std::string stepsRow(const Tracer& tracer, const CameraRays& camera) {
   struct Hits final : PixelSink {
     std::vector<std::pair<Vec3, RayHit>> found;
@@ -97,7 +99,11 @@ std::string stepsRow(const Tracer& tracer, const CameraRays& camera) {
   for (double b : before) {
     uint64_t steps = 0;
     for (const auto& [d, h] : sink.found) {
-      const RayHit r = tracer.trace(camera.eye, d, kNoLimit, 0, b < 0 ? 0 : std::max(0.0, h.t - b));
+      // A batch of one, as the renderer's: it starts in the deepest node
+      // that holds its start point, as the beam's rays start in theirs.
+      RayHit r;
+      tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(&d, 1)), kNoLimit, 0, b < 0 ? 0 : std::max(0.0, h.t - b),
+                       std::span(&r, 1));
       steps += r.steps;
       differ += r.hit != h.hit || r.voxel != h.voxel;
     }
