@@ -230,7 +230,7 @@ int run(const Options& o) {
       }
       // The peers, primary rays from the same camera.
       const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
-      // The DAG and its peers take turns, best of 5 rounds each: a burst of
+      // The DAG and its peers take turns, best of 9 rounds each: a burst of
       // load on this shared machine then slows one round of all of them,
       // not all the rounds of one.
       std::unique_ptr<VdbPeer> vdb;
@@ -238,7 +238,7 @@ int run(const Options& o) {
       PeerResult embreePrimary, vdbPrimary;
       embreePrimary.seconds = vdbPrimary.seconds = INFINITY;
       RaysOnly inPlaceOnly, dagOnly;
-      for (int round = 0; round < 5; ++round) {
+      for (int round = 0; round < 9; ++round) {
         auto keepBest = [](auto& best, const auto& run) {
           if (run.seconds < best.seconds) best = run;
         };
