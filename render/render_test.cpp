@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <optional>
@@ -161,6 +162,53 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
         EXPECT_GT(beamed.emptyBeams, 0u) << what;
       }
     }
+}
+
+TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
+  // The renderer traces a beam's shadow rays and a pixel's AO rays as one
+  // batch each (the tracing layout walks the larger ones in vector lanes);
+  // a tracer that only knows trace() (the default traceMany, one ray at a
+  // time from the root) must give the same pixels, to the bit.
+  struct OneAtATime final : Tracer {
+    const Tracer& inner;
+    explicit OneAtATime(const Tracer& t) : inner(t) {}
+    int depth() const override { return inner.depth(); }
+    RayHit trace(const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax, double cone, double tMin) const override {
+      return inner.trace(o, d, tMax, cone, tMin);
+    }
+    double beamStart(const std::array<double, 3>& o, const std::array<std::array<double, 3>, 4>& c, int64_t cell) const override {
+      return inner.beamStart(o, c, cell);
+    }
+    uint64_t bytes() const override { return inner.bytes(); }
+    const VoxelBox& bounds() const override { return inner.bounds(); }
+  };
+  std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
+  uint64_t seed = 11;
+  for (int i = 0; i < 200; ++i) {
+    std::array<int64_t, 3> v;
+    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
+    solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
+  }
+  const Dag dag = dagOf(7, solids);
+  const WorldTransform identity;
+  Scene scene = lookAt({200, 150, 230}, {64, 20, 64}, {0, 1, 0}, 96);
+  scene.effects.shadowSun = Vec3{0.4, 1, 0.3};
+  scene.effects.light = *scene.effects.shadowSun;
+  scene.effects.ao = AmbientOcclusion{12, 6};
+  for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing}) {
+    const auto tracer = makeDagTracer(dag.view(), layout);
+    const OneAtATime alone(*tracer);
+    RenderStats batched, single;
+    const Image a = render(*tracer, identity, scene, &batched), b = render(alone, identity, scene, &single);
+    EXPECT_EQ(a.rgb, b.rgb);
+    EXPECT_EQ(a.depth, b.depth);
+    EXPECT_EQ(batched.shadowRays, single.shadowRays);
+    EXPECT_EQ(batched.aoRays, single.aoRays);
+    EXPECT_GT(batched.shadowRays, 1000u);
+    EXPECT_LT(batched.steps, single.steps);  // the batches start in the node their rays share
+    const size_t dark = size_t(std::count_if(a.rgb.begin(), a.rgb.end(), [](float c) { return c < 0.3f; }));
+    EXPECT_GT(dark, 1000u);  // shadows and occlusion are in the picture
+  }
 }
 
 TEST(Render, FarCamerasAndWideConesStillFinish) {
