@@ -56,6 +56,16 @@ std::optional<std::pair<double, double>> slabs(const Vec3& o, const Vec3& d, con
   return std::make_pair(t0, t1);
 }
 
+// `count` single voxels at places of a 128³ grid drawn from `seed` (the
+// same every run).
+void addScatteredVoxels(std::vector<Solid>& solids, uint64_t seed, int count) {
+  for (int i = 0; i < count; ++i) {
+    std::array<int64_t, 3> v;
+    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
+    solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
+  }
+}
+
 Scene lookAt(const Vec3& position, const Vec3& target, const Vec3& up, int size) {
   Scene scene;
   scene.camera.fit = false;
@@ -118,12 +128,7 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
   // touching only at edges and corners, and scattered voxels.
   std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
                                {{70, 70, 70}, {71, 71, 71}}, {{71, 71, 71}, {72, 72, 72}}, {{90, 20, 100}, {120, 50, 101}}};
-  uint64_t seed = 7;
-  for (int i = 0; i < 300; ++i) {
-    std::array<int64_t, 3> v;
-    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
-    solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
-  }
+  addScatteredVoxels(solids, 7, 300);
   const Dag dag = dagOf(7, solids);
   const auto tracer = makeDagTracer(dag.view());
   const auto copied = makeDagTracer(dag.view(), DagLayout::Tracing);
@@ -183,12 +188,7 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     const VoxelBox& bounds() const override { return inner.bounds(); }
   };
   std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
-  uint64_t seed = 11;
-  for (int i = 0; i < 200; ++i) {
-    std::array<int64_t, 3> v;
-    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
-    solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
-  }
+  addScatteredVoxels(solids, 11, 200);
   const Dag dag = dagOf(7, solids);
   const WorldTransform identity;
   Scene scene = lookAt({200, 150, 230}, {64, 20, 64}, {0, 1, 0}, 96);
