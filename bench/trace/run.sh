@@ -15,7 +15,7 @@ cache=${TRACE_BENCH_CACHE:-/tmp/svodag-trace-bench}
   echo "Made by \`bench/trace/run.sh\` (commit $(git -C "$top" rev-parse --short HEAD), $(nproc) cores,"
   echo "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')). Every structure traces the same"
   echo "voxels (conservative surface voxelization of each scan) with the same camera: framed to fit, 35° azimuth,"
-  echo "20° elevation, 30° field of view, 1024×1024, 2 threads, best of 3 frames (against the peers: best of 9 rounds, the DAG and the peers in turns). OpenVDB traces the same voxels"
+  echo "20° elevation, 30° field of view, 1024×1024, 2 threads, the first table's three frames in turns, best of 5 (with AO, of 3); the effect costs best of 3 frames (with AO, 1); against the peers best of 9 rounds, the DAG and the peers in turns. OpenVDB traces the same voxels"
   echo "(a BoolGrid, \`tools::VolumeRayIntersector\` then \`math::DDA\` inside each interval); Embree 3 traces the"
   echo "original triangles (\`rtcIntersect1\`, \`rtcOccluded1\`). The SVO encodings are traced only up to depth 14"
   echo "and OpenVDB up to depth 14: both need the voxels decoded, which at 65536³ does not fit in this machine's memory."

@@ -130,9 +130,19 @@ struct RayRates {
 };
 
 RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Options& o) {
-  const Frame shading = renderFrame(tracer, transform, sceneWith(o, false, 0), 3);
-  const Frame shadows = renderFrame(tracer, transform, sceneWith(o, true, 0), 3);
-  const Frame ao = renderFrame(tracer, transform, sceneWith(o, true, 16), 1);
+  // The three frames in turns, best of 5 (the AO frame of 3): the rates of
+  // shadow and AO rays are differences of frames, and a burst of load on
+  // this shared machine then slows a turn of all of them, not one of them.
+  Frame shading, shadows, ao;
+  shading.seconds = shadows.seconds = ao.seconds = INFINITY;
+  for (int turn = 0; turn < 5; ++turn) {
+    auto keepBest = [](Frame& best, const Frame& f) {
+      if (f.seconds < best.seconds) best = f;
+    };
+    keepBest(shading, renderFrame(tracer, transform, sceneWith(o, false, 0), 1));
+    keepBest(shadows, renderFrame(tracer, transform, sceneWith(o, true, 0), 1));
+    if (turn < 3) keepBest(ao, renderFrame(tracer, transform, sceneWith(o, true, 16), 1));
+  }
   RayRates r;
   r.primary = double(shading.stats.primaryRays) / shading.seconds / 1e6;
   r.shadow = double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
