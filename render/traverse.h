@@ -121,7 +121,7 @@ class RayWalk {
     // overflow (a direction component barely above the subnormals, from far
     // away) stops where they do, a miss, instead of stepping at t = inf
     // where no tie rule means anything.
-    tMax_ = std::min(tMax, std::numeric_limits<double>::max()), coneSlope_ = coneSlope;
+    tMax_ = timeLimit(tMax), coneSlope_ = coneSlope;
     // The walk runs in a mirrored grid where no direction is negative: x ->
     // 2^depth - x on each axis the ray runs backwards along. A cube stays
     // a cube of the same grid, its octant bit on that axis flips, and the
@@ -189,7 +189,7 @@ class RayWalk {
       // Every level above the node is a child no smaller than it: no cone
       // may stop there, or the walk from the root would have.
       bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
-      const double margin = startMargin(o, t_, std::max({std::abs(d[0]), std::abs(d[1]), std::abs(d[2])}), gridSize_);
+      const double margin = startMargin(largestMagnitude(o), t_, largestMagnitude(d), gridSize_);
       for (int a = 0; a < 3; ++a) {
         const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
         inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
@@ -202,7 +202,7 @@ class RayWalk {
     }
     // A ray crosses at most 3 * 2^depth voxels, each reached through at
     // most `depth` levels: the bound only guards against a rounding loop.
-    maxSteps_ = uint64_t(3 * depth_ + 3) * uint64_t(3 * gridSize_ + 3);
+    maxSteps_ = stepLimit(depth_);
     if (allMoving_)
       pickChild<true>();
     else
@@ -214,10 +214,16 @@ class RayWalk {
 
   // How far inside a shared start node a start point must lie: far above
   // the rounding of every plane time that places it (about 1e-16 of the
-  // same terms).
-  static double startMargin(const std::array<double, 3>& o, double t, double reach, int64_t gridSize) {
-    return 1e-9 * (std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + t * reach + double(gridSize));
+  // same terms): `origin` and `reach` are the largest magnitudes of the
+  // origin's coordinates and of the direction's components.
+  static double startMargin(double origin, double t, double reach, int64_t gridSize) {
+    return 1e-9 * (origin + t * reach + double(gridSize));
   }
+  static double largestMagnitude(const std::array<double, 3>& v) { return std::max({std::abs(v[0]), std::abs(v[1]), std::abs(v[2])}); }
+  // The limit on t that start() sets for every ray with limit tMax.
+  static double timeLimit(double tMax) { return std::min(tMax, std::numeric_limits<double>::max()); }
+  // The bound on steps that start() sets for every ray in a grid of `depth`.
+  static uint64_t stepLimit(int depth) { return uint64_t(3 * depth + 3) * uint64_t(3 * (int64_t{1} << depth) + 3); }
 
   // Every step to the walk's end, after a start() that returned true.
   [[gnu::always_inline]] void run(const Tree& tree) {
@@ -365,14 +371,14 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
     for (int a = 0; a < 3; ++a) {
       const double p = o[a] + tMin * d[a];
       lo[a] = std::min(lo[a], p), hi[a] = std::max(hi[a], p);
-      reach = std::max(reach, std::abs(d[a]));
-      far = std::max(far, std::abs(o[a]));
     }
+    reach = std::max(reach, RayWalk<Tree>::largestMagnitude(d));
+    far = std::max(far, RayWalk<Tree>::largestMagnitude(o));
   }
   const int depth = tree.depth();
   const int64_t gridSize = int64_t{1} << depth;
   // Twice the margin of RayWalk::start, so that a ray there passes its test.
-  const double margin = 2 * RayWalk<Tree>::startMargin({far, 0, 0}, tMin, reach, gridSize);
+  const double margin = 2 * RayWalk<Tree>::startMargin(far, tMin, reach, gridSize);
   for (int a = 0; a < 3; ++a) {
     lo[a] -= margin, hi[a] += margin;
     if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;  // also: no finite start point

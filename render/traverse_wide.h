@@ -47,15 +47,17 @@ class WideWalk {
  private:
   WideWalk(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin, RayHit* hits)
       : tree_(tree), bounds_(bounds), rays_(rays), tMax_(tMax), tMin_(tMin), hits_(hits), shared_(sharedStart(tree, rays, tMin)),
+        timeLimit_(RayWalk<Tree>::timeLimit(tMax)), stepLimit_(int64_t(RayWalk<Tree>::stepLimit(tree.depth()))),
         scalar_(scalarStack_) {}
 
   // The state of a group's four walks: loaded into vectors for each step
-  // and stored back, so that the groups can take turns.
+  // and stored back, so that the groups can take turns. (The limits on t
+  // and on steps are the batch's, the same in every lane.)
   struct Lanes {
     alignas(32) int64_t c[3][kLanes];
-    alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], maxSteps[kLanes], axis[kLanes];
+    alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
-    alignas(32) double t[kLanes], tMax[kLanes], base[3][kLanes], scale[3][kLanes];
+    alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
   };
   // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
   // a spare row takes the writes of lanes that do not go down, and is what
@@ -93,10 +95,10 @@ class WideWalk {
   void park(int g, int lane) {
     Lanes& l = groups_[g].lanes;
     for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0;
-    l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = l.maxSteps[lane] = 0;
+    l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = 0;
     l.axis[lane] = -1;
     l.starting[lane] = l.skipped[lane] = l.busy[lane] = l.hit[lane] = 0;
-    l.t[lane] = l.tMax[lane] = 0;
+    l.t[lane] = 0;
     groups_[g].stacks.ref[kSpareRow * kLanes + lane] = groups_[g].stacks.mask[kSpareRow * kLanes + lane] = 0;
   }
 
@@ -115,13 +117,11 @@ class WideWalk {
     l.mask[lane] = int64_t(w.stack_[size_t(w.shift_)].mask);
     l.flip[lane] = w.flip_;
     l.steps[lane] = int64_t(w.result_.steps);
-    l.maxSteps[lane] = int64_t(w.maxSteps_);
     l.axis[lane] = w.axis_;
     l.starting[lane] = w.starting_ ? -1 : 0;
     l.skipped[lane] = w.skipped_ ? -1 : 0;
     l.busy[lane] = -1;
     l.t[lane] = w.t_;
-    l.tMax[lane] = w.tMax_;
     for (int s = w.shift_; s < w.depth_; ++s) {
       stacks.ref[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].ref);
       stacks.mask[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].mask);
@@ -230,9 +230,9 @@ class WideWalk {
     __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
     __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
     __m256i starting = loadI(l.starting);
-    const __m256i flip = loadI(l.flip), maxSteps = loadI(l.maxSteps), busy = loadI(l.busy);
+    const __m256i flip = loadI(l.flip), maxSteps = _mm256_set1_epi64x(stepLimit_), busy = loadI(l.busy);
     __m256d t = _mm256_load_pd(l.t);
-    const __m256d tMax = _mm256_load_pd(l.tMax);
+    const __m256d tMax = _mm256_set1_pd(timeLimit_);
     const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]), _mm256_load_pd(l.base[2])};
     const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]), _mm256_load_pd(l.scale[2])};
     // As RayWalk::step, in every lane at once.
@@ -328,6 +328,8 @@ class WideWalk {
   double tMax_, tMin_;
   RayHit* hits_;
   typename RayWalk<Tree>::SharedStart shared_;
+  double timeLimit_;   // every ray's, as RayWalk::start sets it
+  int64_t stepLimit_;
   typename RayWalk<Tree>::Stack scalarStack_;
   RayWalk<Tree> scalar_;
   struct Group {
