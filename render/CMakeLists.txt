@@ -2,6 +2,7 @@
 # render.cpp.
 add_library(svodag_render
   render.cpp
+  slab.cpp
   trace.cpp
 )
 add_library(svodag::render ALIAS svodag_render)

@@ -151,12 +151,17 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
       EXPECT_EQ(a.normal, b.normal) << what;
       EXPECT_EQ(a.alpha, b.alpha) << what;
       EXPECT_EQ(beamed.hits, plain.hits) << what;
-      // The DAG copied for tracing: the same picture, the same steps.
+      // The DAG copied for tracing: the same picture, in no more steps
+      // (its slabs let rays pass by voxels they do not touch; not with LOD).
       RenderStats copiedStats;
       const Image c = render(*copied, identity, with, &copiedStats);
       EXPECT_EQ(c.rgb, a.rgb) << what;
       EXPECT_EQ(c.depth, a.depth) << what;
-      EXPECT_EQ(copiedStats.steps, beamed.steps) << what;
+      EXPECT_EQ(c.normal, a.normal) << what;
+      if (lod == 0)
+        EXPECT_LE(copiedStats.steps, beamed.steps) << what;
+      else
+        EXPECT_EQ(copiedStats.steps, beamed.steps) << what;
       EXPECT_GT(beamed.hits, 0u) << what;
       EXPECT_GT(beamed.beams, 0u) << what;
       EXPECT_EQ(plain.beams, 0u) << what;

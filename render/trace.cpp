@@ -8,9 +8,12 @@
 #include <utility>
 #include <vector>
 
+#include <thread>
+
 #include <sys/mman.h>
 
 #include "core/error.h"
+#include "render/slab.h"
 #include "render/traverse.h"
 #include "render/traverse_wide.h"
 
@@ -108,19 +111,23 @@ class DagTree {
 };
 
 // The DAG copied for tracing (DagLayout::Tracing): an interior node is a
-// block of one u64 entry per child, the child's block index shifted over
-// its 8-bit child mask, or, a level above the bricks, the brick itself.
-// Entering a child is then one load (the .svdag needs the pointer, then the
-// child's header, then the leaf), and the blocks are in depth-first order
-// from the root, so a node's first child's block follows its own.
+// block of one u64 entry per child: the child's 8-bit child mask, then its
+// block index (32 bits), then its slab (24 bits, render/slab.h), or, a
+// level above the bricks, the brick itself. Entering a child is then one
+// load (the .svdag needs the pointer, then the child's header, then the
+// leaf), and the blocks are in depth-first order from the root, so a node's
+// first child's block follows its own.
 class TracingDagTree {
  public:
-  using Ref = uint64_t;  // interior: block << 8 | mask; brick levels: as BrickLevels
+  using Ref = uint64_t;  // interior: slab << 40 | block << 8 | mask; brick levels: as BrickLevels
+  static constexpr int kBlockShift = 8, kSlabShift = 40;
+  static constexpr uint64_t kBlockBits = 0xffffffffu;
   explicit TracingDagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
     if (empty_) return;
+    const std::vector<std::vector<uint32_t>> slabs = detail::nodeSlabs(dag, int(std::max(1u, std::thread::hardware_concurrency())));
     // placed[l][w]: block + 1 of the node at word w of interior level l
-    // (0: not placed yet). Each node is placed the first time it is reached,
-    // then its children, depth first.
+    // (0: not placed yet). Each node is placed the first time it is
+    // reached, then its children, depth first.
     std::vector<std::vector<uint32_t>> placed(dag.interior.size());
     for (size_t l = 1; l < dag.interior.size(); ++l) placed[l].assign(dag.interior[l].size(), 0);
     // One entry per child of every node: the words that are not headers.
@@ -140,13 +147,13 @@ class TracingDagTree {
       used += uint64_t(count);
       for (int i = 0; i < count; ++i) {
         const uint32_t ref = node[1 + i];
-        entries_[block + size_t(i)] = level + 1 < depth_ - 2
-                                          ? self(self, level + 1, ref) << 8 | childMaskOf(dag.interior[l + 1][ref])
-                                          : dag.leaves[ref];
+        entries_[block + size_t(i)] = level + 1 < depth_ - 2 ? uint64_t(slabs[l + 1][ref]) << kSlabShift | self(self, level + 1, ref) << kBlockShift |
+                                                                    childMaskOf(dag.interior[l + 1][ref])
+                                                              : dag.leaves[ref];
       }
       return block;
     };
-    root_ = place(place, 0, 0) << 8 | childMaskOf(dag.interior[0][0]);
+    root_ = place(place, 0, 0) << kBlockShift | childMaskOf(dag.interior[0][0]);
     used_ = used;  // fewer than `children` only where some node is unreachable
   }
   int depth() const { return depth_; }
@@ -155,12 +162,14 @@ class TracingDagTree {
   uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? uint32_t(node & 0xff) : BrickLevels::mask(level, depth_, node); }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    const uint64_t entry = entries_[(node >> 8) + below(mask, octant)];
+    const uint64_t entry = entries_[(node >> kBlockShift & kBlockBits) + below(mask, octant)];
     // The child's own block is what the walk reads next if it goes down
     // again: asked for now, its cache miss overlaps the arithmetic before.
-    if (level + 1 < depth_ - 2) __builtin_prefetch(&entries_[entry >> 8]);
+    if (level + 1 < depth_ - 2) __builtin_prefetch(&entries_[entry >> kBlockShift & kBlockBits]);
     return entry;
   }
+  // The slab of a child 8 or more voxels wide (render/slab.h).
+  static uint32_t slab(Ref child) { return uint32_t(child >> kSlabShift); }
   uint64_t bytes() const { return used_ * sizeof(uint64_t); }
   const uint64_t* entries() const { return entries_.data(); }  // for detail::WideWalk
 

@@ -170,13 +170,18 @@ TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
         EXPECT_LE(p, double(h.voxel[a] + 1) + 1e-9);
       }
     }
-    for (const auto& tracer : tracers) {
-      const RayHit e = tracer->trace(o, d);
+    for (size_t k = 0; k < tracers.size(); ++k) {
+      const RayHit e = tracers[k]->trace(o, d);
       ASSERT_EQ(e.hit, h.hit);
       ASSERT_EQ(e.t, h.t);
       ASSERT_EQ(e.voxel, h.voxel);
       ASSERT_EQ(e.axis, h.axis);
-      ASSERT_EQ(e.steps, h.steps);
+      // The same walk, step for step; the tracing layout's slabs only
+      // ever save steps.
+      if (k == 1)
+        ASSERT_LE(e.steps, h.steps);
+      else
+        ASSERT_EQ(e.steps, h.steps);
     }
     // A limit short of the hit makes it a miss; at the hit it still hits.
     if (h.hit && h.t > 0) {
@@ -210,6 +215,10 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
   for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing})
     for (int ways = 0; ways <= 4; ++ways) {
       const auto tracer = makeDagTracer(dag.view(), layout, ways);
+      // The tracing layout's slabs cut some rays short from the root but
+      // not from a shared start below them: there the batch's steps are
+      // those of the scalar walk taking the batch one ray at a time.
+      const auto oneAtATime = makeDagTracer(dag.view(), layout, 1);
       int hits = 0, parallel = 0, ownOriginHits = 0;
       uint64_t stepsSaved = 0, ownOriginStepsSaved = 0;
       for (int batch = 0; batch < 300; ++batch) {
@@ -259,7 +268,10 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
         const RayBatch rays(origins, directions);
         std::vector<RayHit> found(rays.size());
         tracer->traceMany(rays, tMax, cone, tMin, found);
+        std::vector<RayHit> scalar(rays.size());
+        oneAtATime->traceMany(rays, tMax, cone, tMin, scalar);
         for (size_t i = 0; i < rays.size(); ++i) {
+          ASSERT_EQ(found[i].steps, scalar[i].steps) << batch << " " << i;
           const RayHit e = tracer->trace(rays.origin(i), rays.direction(i), tMax, cone, tMin);
           ASSERT_EQ(found[i].hit, e.hit) << batch << " " << i;
           ASSERT_EQ(found[i].t, e.t);
@@ -267,14 +279,17 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           ASSERT_EQ(found[i].cubeSize, e.cubeSize);
           ASSERT_EQ(found[i].axis, e.axis);
           ASSERT_EQ(found[i].normalSign, e.normalSign);
-          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
           hits += e.hit;
+          if (origins.size() > 1) ownOriginHits += e.hit;
+          if (layout == DagLayout::Tracing) continue;
+          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
           stepsSaved += e.steps - found[i].steps;
-          if (origins.size() > 1) ownOriginHits += e.hit, ownOriginStepsSaved += e.steps - found[i].steps;
+          if (origins.size() > 1) ownOriginStepsSaved += e.steps - found[i].steps;
         }
       }
       EXPECT_GT(hits, 500);
       EXPECT_GT(parallel, 500);
+      if (layout == DagLayout::Tracing) continue;
       EXPECT_GT(stepsSaved, 100u);  // the shared start is taken
       EXPECT_GT(ownOriginHits, 50);
       EXPECT_GT(ownOriginStepsSaved, 10u);  // also by rays from their own origins

@@ -11,6 +11,7 @@
 //   Ref root() const;
 //   uint32_t mask(int level, Ref node) const;
 //   Ref child(int level, Ref node, uint32_t mask, int octant) const;  // set bits only
+//   static uint32_t slab(Ref child);      // optional: the slab of a child 8 or more wide (render/slab.h)
 //
 // The traversal is stack-based and visits children front to back: in each
 // node, the child the ray is in is found from the node's three mid-planes,
@@ -45,6 +46,7 @@
 #include <utility>
 
 #include "core/voxel_set.h"
+#include "render/slab.h"
 #include "render/trace.h"
 
 namespace svodag::detail {
@@ -111,9 +113,12 @@ class RayWalk {
   // one side of each of their mid-planes, whatever the rounding), only
   // after one step per level. Its hit is the same; its steps are fewer.
   bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-             double coneSlope, double tMin, const SharedStart* shared = nullptr) {
+             double coneSlope, double tMin, const SharedStart* shared = nullptr, bool slabs = true) {
     result_ = RayHit{};
     retrace_ = false;
+    // Slabs are for exact voxels: a cone stops at cubes that hold voxels,
+    // touched or not.
+    slabs_ = kSlabs && slabs && coneSlope == 0;
     if (tree.empty() || bounds.empty()) return false;
     depth_ = tree.depth();
     gridSize_ = int64_t{1} << depth_;
@@ -179,7 +184,13 @@ class RayWalk {
       base_[a] = moving[a] ? mo[a] : -std::numeric_limits<double>::infinity();
       scale_[a] = moving[a] ? inv[a] : 1.0;
       fixedCell_[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
+      origin_[a] = mo[a];
+      speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
+      flipped_[a] = flip_ >> a & 1 ? 1.0 : 0.0;
+      sign_[a] = flip_ >> a & 1 ? -1.0 : 1.0;
     }
+    slabMargin_ = slabMargin(largestMagnitude(o), gridSize_);
+    reach_ = largestMagnitude(speed_);
     c_ = {0, 0, 0};
     shift_ = depth_ - 1;
     starting_ = true;
@@ -219,6 +230,10 @@ class RayWalk {
   static double startMargin(double origin, double t, double reach, int64_t gridSize) {
     return 1e-9 * (origin + t * reach + double(gridSize));
   }
+  // How far outside a slab (times 1e-9 of the distance travelled, below)
+  // a ray must stay for the walk to cross the slab's node: far above the
+  // rounding of the slab test's sums (about 1e-16 of the same terms).
+  static double slabMargin(double origin, int64_t gridSize) { return 1e-9 * (origin + 2 * double(gridSize)); }
   static double largestMagnitude(const std::array<double, 3>& v) { return std::max({std::abs(v[0]), std::abs(v[1]), std::abs(v[2])}); }
   // The limit on t that start() sets for every ray with limit tMax.
   static double timeLimit(double tMax) { return std::min(tMax, std::numeric_limits<double>::max()); }
@@ -275,11 +290,33 @@ class RayWalk {
       }
       const int level = depth_ - 1 - shift;
       const Ref child = tree.child(level, node.ref, node.mask, octant);
+      if constexpr (kSlabs) {
+        // A child 8 or more voxels wide whose voxels the ray passes by is
+        // crossed like an empty one; where the ray meets their slab only
+        // inside the child, the walk goes on from there (as from a tMin:
+        // a hit before it crosses a plane is traced again without slabs,
+        // which no conservative slab allows).
+        if (shift >= 3 && slabs_) {
+          const double from = slabEntry(Tree::slab(child), c0, c1, c2, half);
+          if (!(from < kNoLimit)) return pass(c0, c1, c2, half);
+          if (from > t_) t_ = from, axis_ = -1, skipped_ = true;
+        }
+      }
       shift_ = shift - 1;
       stack_[size_t(shift - 1)] = {child, tree.mask(level + 1, child)};
       pickChild<kAllMoving>();
       return true;
     }
+    return pass(c0, c1, c2, half);
+  }
+
+ private:
+  template <class>
+  friend class WideWalk;  // render/traverse_wide.h: four walks in the lanes of vector registers
+
+  // Past the cube `half` wide at mirrored corner c (empty, or its voxels
+  // passed by). False when the walk is over.
+  [[gnu::always_inline]] bool pass(int64_t c0, int64_t c1, int64_t c2, int64_t half) {
     // Past the empty cube: through its exit plane met first (ties: the
     // lowest axis first, so every step is to a face neighbour).
     const double e0 = planeTime(0, c0 + half), e1 = planeTime(1, c1 + half), e2 = planeTime(2, c2 + half);
@@ -307,11 +344,42 @@ class RayWalk {
     return true;
   }
 
- private:
-  template <class>
-  friend class WideWalk;  // render/traverse_wide.h: four walks in the lanes of vector registers
-
   double planeTime(int a, int64_t k) const { return (double(k) - base_[size_t(a)]) * scale_[size_t(a)]; }
+
+  // Trees whose nodes carry slabs (render/slab.h): Tree::slab(child).
+  static constexpr bool kSlabs = requires(Ref ref) { Tree::slab(ref); };
+
+  // Where the ray, from t_ to where it leaves the cube `size` wide at
+  // mirrored corner c, first comes within the margin of the slab `bits`
+  // of that cube: t_ when it starts there, a time a little before it meets
+  // the slab, or kNoLimit when it stays on one side (then it touches none
+  // of the cube's voxels). In the mirrored grid, on an axis the ray runs
+  // backwards along, x = size - x' inside the cube: n.x = n'.x' + size *
+  // (the sum of those n_a), n' being n with those components negated; and
+  // n'.x' is linear in t, along + t * rate. (WideWalk computes the same,
+  // operation for operation.)
+  [[gnu::always_inline]] double slabEntry(uint32_t bits, int64_t c0, int64_t c1, int64_t c2, int64_t size) const {
+    if (bits == kNoSlab) return t_;
+    const Slab slab = decodeSlab(bits);
+    const double tExit = std::min(std::min(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
+    const std::array<double, 3> corner = {double(c0), double(c1), double(c2)};
+    double along = 0, rate = 0, folded = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double n = slab.n[size_t(a)] * sign_[size_t(a)];
+      folded += slab.n[size_t(a)] * flipped_[size_t(a)];
+      along += n * (origin_[size_t(a)] - corner[size_t(a)]);
+      rate += n * speed_[size_t(a)];
+    }
+    const double atEntry = along + t_ * rate, atExit = along + tExit * rate;
+    const double width = double(size), margin = slabMargin_ + 1e-9 * tExit * reach_;
+    const double lo = width * (slab.lo - folded) - margin, hi = width * (slab.hi - folded) + margin;
+    if ((atEntry < lo && atExit < lo) || (atEntry > hi && atExit > hi)) return kNoLimit;
+    if (!(atEntry < lo || atEntry > hi)) return t_;  // also NaN
+    // It meets the nearer bound this long after t_, taken a little short
+    // (far above the rounding), and no later than it leaves the cube.
+    const double ahead = ((atEntry < lo ? lo : hi) - atEntry) / rate * (1 - 1e-9);
+    return ahead > 0 ? std::min(t_ + ahead, tExit) : t_;
+  }
 
   // Into the child of the node with corner c whose children are 2^shift
   // wide, chosen by the node's mid-planes: on a mid-plane at the start the
@@ -332,23 +400,27 @@ class RayWalk {
   }
 
   RayHit result_;
-  bool retrace_ = false, skipped_ = false, starting_ = true, allMoving_ = true;
+  bool retrace_ = false, skipped_ = false, starting_ = true, allMoving_ = true, slabs_ = false;
   int depth_ = 0, flip_ = 0, axis_ = -1, shift_ = 0;
   int64_t gridSize_ = 0;
   double t_ = 0, tMax_ = 0, coneSlope_ = 0;
   uint64_t maxSteps_ = 0;
   std::array<double, 3> base_{}, scale_{};
+  // For the slabs: the mirrored origin, |d| on the axes the ray moves along
+  // (else 0), and 1 and -1 on the axes it runs backwards along (else 0 and 1).
+  std::array<double, 3> origin_{}, speed_{}, flipped_{}, sign_{};
+  double slabMargin_ = 0, reach_ = 0;
   std::array<int64_t, 3> fixedCell_{}, c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
   Stack& stack_;
 };
 
 template <class Tree>
 RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-                double coneSlope, double tMin = 0) {
+                double coneSlope, double tMin = 0, bool slabs = true) {
   typename RayWalk<Tree>::Stack stack;
   RayWalk<Tree> walk(stack);
-  if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin)) walk.run(tree);
-  if (walk.retrace()) return traverse(tree, bounds, o, d, tMax, coneSlope, 0);
+  if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin, nullptr, slabs)) walk.run(tree);
+  if (walk.retrace()) return traverse(tree, bounds, o, d, tMax, coneSlope, 0, false);
   return walk.result();
 }
 
@@ -422,7 +494,7 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays
     return std::array<RayWalk<Tree>, kWays>{RayWalk<Tree>(stacks[w])...};
   }(std::make_index_sequence<kWays>{});
   auto finish = [&](RayWalk<Tree>& walk, size_t i) {
-    hits[i] = walk.retrace() ? traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, 0) : walk.result();
+    hits[i] = walk.retrace() ? traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, 0, false) : walk.result();
   };
   if constexpr (kWays == 1) {
     // One at a time: the walk's scalars stay in registers.

@@ -58,6 +58,8 @@ class WideWalk {
     alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
+    alignas(32) double origin[3][kLanes], speed[3][kLanes], flipped[3][kLanes], sign[3][kLanes];  // for the slabs
+    alignas(32) double slabMargin[kLanes], reach[kLanes];
   };
   // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
   // a spare row takes the writes of lanes that do not go down, and is what
@@ -88,13 +90,15 @@ class WideWalk {
 
   // Ray i traced again from t = 0: its hit came before the batch's start
   // (RayWalk::retrace).
-  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, 0); }
+  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, 0, false); }
 
   // Lane `lane` with no ray, its state defined: the steps of the other
   // lanes compute (and throw away) a step of it too, and read its spare row.
   void park(int g, int lane) {
     Lanes& l = groups_[g].lanes;
-    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0;
+    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.origin[a][lane] = 0, l.speed[a][lane] = 0,
+                            l.flipped[a][lane] = 0, l.sign[a][lane] = 0;
+    l.slabMargin[lane] = l.reach[lane] = 0;
     l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = 0;
     l.axis[lane] = -1;
     l.starting[lane] = l.skipped[lane] = l.busy[lane] = l.hit[lane] = 0;
@@ -111,7 +115,13 @@ class WideWalk {
       l.c[a][lane] = w.c_[size_t(a)];
       l.base[a][lane] = w.base_[size_t(a)];
       l.scale[a][lane] = w.scale_[size_t(a)];
+      l.origin[a][lane] = w.origin_[size_t(a)];
+      l.speed[a][lane] = w.speed_[size_t(a)];
+      l.flipped[a][lane] = w.flipped_[size_t(a)];
+      l.sign[a][lane] = w.sign_[size_t(a)];
     }
+    l.slabMargin[lane] = w.slabMargin_;
+    l.reach[lane] = w.reach_;
     l.shift[lane] = w.shift_;
     l.ref[lane] = int64_t(w.stack_[size_t(w.shift_)].ref);
     l.mask[lane] = int64_t(w.stack_[size_t(w.shift_)].mask);
@@ -255,33 +265,83 @@ class WideWalk {
     // byte of the brick.
     const __m256i interior = _mm256_cmpgt_epi64(shift, one);
     const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
-    const __m256i index = _mm256_add_epi64(_mm256_srli_epi64(ref, 8), below);
+    const __m256i blockBits = _mm256_set1_epi64x(int64_t(Tree::kBlockBits));
+    const __m256i index = _mm256_add_epi64(_mm256_and_si256(_mm256_srli_epi64(ref, Tree::kBlockShift), blockBits), below);
     const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
     const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
     const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
+    // The cube's exit planes (for going past it, and for its slab).
+    __m256d e[3];
+    for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
+    const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
+    const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
+
+    // The child's slab, as RayWalk::slabEntry: lanes whose ray passes by
+    // its voxels go past it instead, lanes that meet the slab only inside
+    // it go down and on from there.
+    const __m256i slabBits = _mm256_srli_epi64(child, Tree::kSlabShift);
+    const __m256i slabbed = _mm256_andnot_si256(_mm256_cmpeq_epi64(slabBits, zero), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two)));
+    __m256i passBy = zero, advance = zero;
+    __m256d from = t;
+    if (!_mm256_testz_si256(slabbed, slabbed)) {
+      const __m256i six = _mm256_set1_epi64x(63);
+      const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
+      const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+      const __m256d zeroD = _mm256_setzero_pd();
+      const __m256d ca = _mm256_min_pd(_mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, six)), thirtyOne), overThirtyOne), unit);
+      const __m256d cb = _mm256_min_pd(
+          _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), six)), thirtyOne), overThirtyOne), unit);
+      const __m256d normal[3] = {_mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit), _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
+                                 _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
+      const __m256d least = _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
+      const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), six)), overSixtyThree));
+      const __m256d slabHi =
+          _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), six)), overSixtyThree));
+      __m256d along = zeroD, rate = zeroD, folded = zeroD;
+      for (int a = 0; a < 3; ++a) {
+        const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
+        folded = _mm256_add_pd(folded, _mm256_mul_pd(normal[a], _mm256_load_pd(l.flipped[a])));
+        along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), toDouble(c[a]))));
+        rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
+      }
+      const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
+      const __m256d width = toDouble(half);
+      const __m256d margin =
+          _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
+      const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, folded)), margin);
+      const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, folded)), margin);
+      const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
+      const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
+                                          _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
+      const __m256d ahead =
+          _mm256_mul_pd(_mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate), _mm256_set1_pd(1 - 1e-9));
+      const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove), _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
+      from = _mm256_blendv_pd(t, _mm256_min_pd(_mm256_add_pd(t, ahead), tNext), meets);
+      passBy = _mm256_and_si256(slabbed, asInts(misses));
+      advance = _mm256_andnot_si256(passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(from, t, _CMP_GT_OQ))));
+    }
+    const __m256i goesDown = _mm256_andnot_si256(passBy, down), goesPast = _mm256_or_si256(pass, passBy);
+    const __m256d tDown = _mm256_blendv_pd(t, from, _mm256_castsi256_pd(advance));
+
     const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
     __m256i cDown[3];
     for (int a = 0; a < 3; ++a) {
       const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], halfDown)), base[a]), scale[a]);
-      const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, t, _CMP_LT_OQ)),
-                                             _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, t, _CMP_EQ_OQ))));
+      const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, tDown, _CMP_LT_OQ)),
+                                             _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, tDown, _CMP_EQ_OQ))));
       cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
     }
     {
       // The child onto its lane's stack (lanes that stay write a spare
       // row), and its block asked for: its first and last entries, as
       // a block of up to eight words may straddle two cache lines.
-      const __m256i readsBlock = _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two));
-      const __m256i block = pick(zero, _mm256_srli_epi64(child, 8), readsBlock);
-      push(stacks, pick(spareRow, shiftDown, down), child, childMask, entries, block,
+      const __m256i readsBlock = _mm256_and_si256(goesDown, _mm256_cmpgt_epi64(shift, two));
+      const __m256i block = pick(zero, _mm256_and_si256(_mm256_srli_epi64(child, Tree::kBlockShift), blockBits), readsBlock);
+      push(stacks, pick(spareRow, shiftDown, goesDown), child, childMask, entries, block,
            _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
     }
 
-    // Past the empty cube.
-    __m256d e[3];
-    for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
-    const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
-    const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
+    // Past the empty cube (or the cube whose voxels the ray passes by).
     const __m256i beyond = asInts(_mm256_cmp_pd(tNext, tMax, _CMP_NLE_UQ));
     const __m256i onZ = asInts(_mm256_cmp_pd(e[2], tNearXY, _CMP_LT_OQ));
     const __m256i onY = _mm256_andnot_si256(onZ, asInts(_mm256_cmp_pd(e[1], e[0], _CMP_LT_OQ)));
@@ -291,7 +351,7 @@ class WideWalk {
     const __m256i outside = _mm256_xor_si256(
         _mm256_cmpeq_epi64(_mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero), all);
     const __m256i ended = _mm256_or_si256(beyond, outside);
-    const __m256i passOn = _mm256_andnot_si256(ended, pass);
+    const __m256i passOn = _mm256_andnot_si256(ended, goesPast);
     const __m256i differ = _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
                                            _mm256_xor_si256(c[2], n[2]));
     // The highest bit that differs: the exponent of its double.
@@ -302,17 +362,19 @@ class WideWalk {
     const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
 
     // Each lane keeps the step its bit asked for.
-    for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], down), _mm256_and_si256(n[a], align), passOn);
-    shift = pick(pick(shift, shiftDown, down), up, passOn);
-    ref = pick(pick(ref, child, down), refUp, passOn);
-    mask = pick(pick(mask, childMask, down), maskUp, passOn);
-    t = _mm256_blendv_pd(t, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
-    axis = pick(axis, _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
+    for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], goesDown), _mm256_and_si256(n[a], align), passOn);
+    shift = pick(pick(shift, shiftDown, goesDown), up, passOn);
+    ref = pick(pick(ref, child, goesDown), refUp, passOn);
+    mask = pick(pick(mask, childMask, goesDown), maskUp, passOn);
+    t = _mm256_blendv_pd(_mm256_blendv_pd(t, tDown, _mm256_castsi256_pd(advance)), _mm256_max_pd(tNext, t),
+                         _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
+    axis = pick(pick(axis, all, advance), _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
     starting = _mm256_andnot_si256(passOn, starting);
-    const __m256i stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(pass, ended)), _mm256_and_si256(over, busy));
+    const __m256i skipped = _mm256_or_si256(loadI(l.skipped), advance);
+    const __m256i stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(goesPast, ended)), _mm256_and_si256(over, busy));
     for (int a = 0; a < 3; ++a) storeI(l.c[a], c[a]);
     storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps), storeI(l.axis, axis);
-    storeI(l.starting, starting), storeI(l.hit, hitNow);
+    storeI(l.starting, starting), storeI(l.hit, hitNow), storeI(l.skipped, skipped);
     _mm256_store_pd(l.t, t);
     if (_mm256_testz_si256(stopped, stopped)) return true;
     alignas(32) int64_t stop[kLanes];
