@@ -186,7 +186,6 @@ class RayWalk {
       fixedCell_[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
       origin_[a] = mo[a];
       speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
-      flipped_[a] = flip_ >> a & 1 ? 1.0 : 0.0;
       sign_[a] = flip_ >> a & 1 ? -1.0 : 1.0;
     }
     slabMargin_ = slabMargin(largestMagnitude(o), gridSize_);
@@ -353,26 +352,28 @@ class RayWalk {
   // mirrored corner c, first comes within the margin of the slab `bits`
   // of that cube: t_ when it starts there, a time a little before it meets
   // the slab, or kNoLimit when it stays on one side (then it touches none
-  // of the cube's voxels). In the mirrored grid, on an axis the ray runs
-  // backwards along, x = size - x' inside the cube: n.x = n'.x' + size *
-  // (the sum of those n_a), n' being n with those components negated; and
-  // n'.x' is linear in t, along + t * rate. (WideWalk computes the same,
-  // operation for operation.)
+  // of the cube's voxels). About the cube's centre m the slab is
+  // lo - n.(1/2, 1/2, 1/2) <= n.(x - m) / size <= hi - n.(1/2, 1/2, 1/2),
+  // and the mirror only turns x - m round on the axes the ray runs
+  // backwards along: n.(x - m) = n'.(x' - m'), n' being n with those
+  // components negated; and n'.(x' - m') is linear in t, along + t * rate.
+  // (WideWalk computes the same, operation for operation.)
   [[gnu::always_inline]] double slabEntry(uint32_t bits, int64_t c0, int64_t c1, int64_t c2, int64_t size) const {
     if (bits == kNoSlab) return t_;
     const Slab slab = decodeSlab(bits);
     const double tExit = std::min(std::min(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
-    const std::array<double, 3> corner = {double(c0), double(c1), double(c2)};
-    double along = 0, rate = 0, folded = 0;
+    const int64_t halfSize = size >> 1;
+    const std::array<double, 3> centre = {double(c0 + halfSize), double(c1 + halfSize), double(c2 + halfSize)};
+    double along = 0, rate = 0;
     for (int a = 0; a < 3; ++a) {
       const double n = slab.n[size_t(a)] * sign_[size_t(a)];
-      folded += slab.n[size_t(a)] * flipped_[size_t(a)];
-      along += n * (origin_[size_t(a)] - corner[size_t(a)]);
+      along += n * (origin_[size_t(a)] - centre[size_t(a)]);
       rate += n * speed_[size_t(a)];
     }
+    const double lift = (slab.n[0] + slab.n[1] + slab.n[2]) * 0.5;
     const double atEntry = along + t_ * rate, atExit = along + tExit * rate;
     const double width = double(size), margin = slabMargin_ + 1e-9 * tExit * reach_;
-    const double lo = width * (slab.lo - folded) - margin, hi = width * (slab.hi - folded) + margin;
+    const double lo = width * (slab.lo - lift) - margin, hi = width * (slab.hi - lift) + margin;
     if ((atEntry < lo && atExit < lo) || (atEntry > hi && atExit > hi)) return kNoLimit;
     if (!(atEntry < lo || atEntry > hi)) return t_;  // also NaN
     // It meets the nearer bound this long after t_, taken a little short
@@ -407,8 +408,8 @@ class RayWalk {
   uint64_t maxSteps_ = 0;
   std::array<double, 3> base_{}, scale_{};
   // For the slabs: the mirrored origin, |d| on the axes the ray moves along
-  // (else 0), and 1 and -1 on the axes it runs backwards along (else 0 and 1).
-  std::array<double, 3> origin_{}, speed_{}, flipped_{}, sign_{};
+  // (else 0), and -1 on the axes it runs backwards along (else 1).
+  std::array<double, 3> origin_{}, speed_{}, sign_{};
   double slabMargin_ = 0, reach_ = 0;
   std::array<int64_t, 3> fixedCell_{}, c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
   Stack& stack_;

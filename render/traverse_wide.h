@@ -58,7 +58,7 @@ class WideWalk {
     alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
-    alignas(32) double origin[3][kLanes], speed[3][kLanes], flipped[3][kLanes], sign[3][kLanes];  // for the slabs
+    alignas(32) double origin[3][kLanes], speed[3][kLanes], sign[3][kLanes];  // for the slabs
     alignas(32) double slabMargin[kLanes], reach[kLanes];
   };
   // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
@@ -96,8 +96,7 @@ class WideWalk {
   // lanes compute (and throw away) a step of it too, and read its spare row.
   void park(int g, int lane) {
     Lanes& l = groups_[g].lanes;
-    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.origin[a][lane] = 0, l.speed[a][lane] = 0,
-                            l.flipped[a][lane] = 0, l.sign[a][lane] = 0;
+    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.origin[a][lane] = 0, l.speed[a][lane] = 0, l.sign[a][lane] = 0;
     l.slabMargin[lane] = l.reach[lane] = 0;
     l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = 0;
     l.axis[lane] = -1;
@@ -117,7 +116,6 @@ class WideWalk {
       l.scale[a][lane] = w.scale_[size_t(a)];
       l.origin[a][lane] = w.origin_[size_t(a)];
       l.speed[a][lane] = w.speed_[size_t(a)];
-      l.flipped[a][lane] = w.flipped_[size_t(a)];
       l.sign[a][lane] = w.sign_[size_t(a)];
     }
     l.slabMargin[lane] = w.slabMargin_;
@@ -270,7 +268,11 @@ class WideWalk {
     const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
     const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
     const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
-    // The cube's exit planes (for going past it, and for its slab).
+    // The cube's mid-planes (for going down into it, and the centre for its
+    // slab) and exit planes (for going past it, and for its slab).
+    const __m256i halfDown = _mm256_srli_epi64(half, 1);
+    __m256d middle[3];
+    for (int a = 0; a < 3; ++a) middle[a] = toDouble(_mm256_add_epi64(c[a], halfDown));
     __m256d e[3];
     for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
     const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
@@ -297,19 +299,19 @@ class WideWalk {
       const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), six)), overSixtyThree));
       const __m256d slabHi =
           _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), six)), overSixtyThree));
-      __m256d along = zeroD, rate = zeroD, folded = zeroD;
+      __m256d along = zeroD, rate = zeroD;
       for (int a = 0; a < 3; ++a) {
         const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
-        folded = _mm256_add_pd(folded, _mm256_mul_pd(normal[a], _mm256_load_pd(l.flipped[a])));
-        along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), toDouble(c[a]))));
+        along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), middle[a])));
         rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
       }
+      const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
       const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
       const __m256d width = toDouble(half);
       const __m256d margin =
           _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
-      const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, folded)), margin);
-      const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, folded)), margin);
+      const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, lift)), margin);
+      const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, lift)), margin);
       const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
       const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
                                           _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
@@ -323,10 +325,10 @@ class WideWalk {
     const __m256i goesDown = _mm256_andnot_si256(passBy, down), goesPast = _mm256_or_si256(pass, passBy);
     const __m256d tDown = _mm256_blendv_pd(t, from, _mm256_castsi256_pd(advance));
 
-    const __m256i shiftDown = _mm256_sub_epi64(shift, one), halfDown = _mm256_srli_epi64(half, 1);
+    const __m256i shiftDown = _mm256_sub_epi64(shift, one);
     __m256i cDown[3];
     for (int a = 0; a < 3; ++a) {
-      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], halfDown)), base[a]), scale[a]);
+      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(middle[a], base[a]), scale[a]);
       const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, tDown, _CMP_LT_OQ)),
                                              _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, tDown, _CMP_EQ_OQ))));
       cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
