@@ -106,8 +106,7 @@ class SlabBuilder {
       if (part.level == depth_ - 2) {
         const double unit = part.scale * 0.25;  // a voxel's width
         for (uint64_t bits = dag_.leaves[part.ref]; bits != 0; bits &= bits - 1) {
-          const int b = std::countr_zero(bits);
-          const double x = (b & 1) + 2 * (b >> 3 & 1), y = (b >> 1 & 1) + 2 * (b >> 4 & 1), z = (b >> 2 & 1) + 2 * (b >> 5 & 1);
+          const auto& [x, y, z] = kBrickVoxel[size_t(std::countr_zero(bits))];
           reached = std::max(reached, n[0] * part.offset[0] + n[1] * part.offset[1] + n[2] * part.offset[2] +
                                           unit * (n[0] * x + n[1] * y + n[2] * z + cornerLift));
         }

@@ -33,8 +33,20 @@
 #include <vector>
 
 #include "core/dag.h"
+#include "core/morton.h"
 
 namespace svodag::detail {
+
+// The voxel of bit b of a brick, in brick coordinates 0..3 (Morton order,
+// core/morton.h), by table.
+constexpr std::array<std::array<double, 3>, 64> kBrickVoxel = [] {
+  std::array<std::array<double, 3>, 64> voxels{};
+  for (uint64_t b = 0; b < 64; ++b) {
+    const VoxelCoord v = mortonDecode(b);
+    voxels[b] = {double(v.x), double(v.y), double(v.z)};
+  }
+  return voxels;
+}();
 
 struct Slab {
   std::array<double, 3> n{};
@@ -163,8 +175,7 @@ struct BrickMoments {
 inline BrickMoments momentsOfBrick(uint64_t brick) {
   BrickMoments m;
   for (uint64_t bits = brick; bits != 0; bits &= bits - 1) {
-    const int b = std::countr_zero(bits);
-    const double x = (b & 1) + 2 * (b >> 3 & 1), y = (b >> 1 & 1) + 2 * (b >> 4 & 1), z = (b >> 2 & 1) + 2 * (b >> 5 & 1);
+    const auto& [x, y, z] = kBrickVoxel[size_t(std::countr_zero(bits))];
     m.count += 1;
     m.sum[0] += x, m.sum[1] += y, m.sum[2] += z;
     m.products[0] += x * x, m.products[1] += y * y, m.products[2] += z * z;
@@ -212,8 +223,8 @@ inline uint32_t slabOfBricks(const std::array<uint64_t, 8>& bricks) {
   for (int k = 0; k < 8; ++k) {
     const double at = 4.0 * (n[0] * (k & 1) + n[1] * (k >> 1 & 1) + n[2] * (k >> 2 & 1));
     for (uint64_t bits = bricks[size_t(k)]; bits != 0; bits &= bits - 1) {
-      const int b = std::countr_zero(bits);
-      const double v = at + n[0] * ((b & 1) + 2 * (b >> 3 & 1)) + n[1] * ((b >> 1 & 1) + 2 * (b >> 4 & 1)) + n[2] * ((b >> 2 & 1) + 2 * (b >> 5 & 1));
+      const auto& [x, y, z] = kBrickVoxel[size_t(std::countr_zero(bits))];
+      const double v = at + n[0] * x + n[1] * y + n[2] * z;
       lo = std::min(lo, v + below), hi = std::max(hi, v + above);
     }
   }

@@ -5,10 +5,9 @@
 #include <cstring>
 #include <new>
 #include <type_traits>
+#include <thread>
 #include <utility>
 #include <vector>
-
-#include <thread>
 
 #include <sys/mman.h>
 

@@ -184,12 +184,13 @@ class RayWalk {
       base_[a] = moving[a] ? mo[a] : -std::numeric_limits<double>::infinity();
       scale_[a] = moving[a] ? inv[a] : 1.0;
       fixedCell_[a] = moving[a] ? 0 : int64_t(std::floor(mo[a]));
-      origin_[a] = mo[a];
-      speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
-      sign_[a] = flip_ >> a & 1 ? -1.0 : 1.0;
+      if constexpr (kSlabs) {
+        origin_[a] = mo[a];
+        speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
+        sign_[a] = flip_ >> a & 1 ? -1.0 : 1.0;
+      }
     }
-    slabMargin_ = slabMargin(largestMagnitude(o), gridSize_);
-    reach_ = largestMagnitude(speed_);
+    if constexpr (kSlabs) slabMargin_ = slabMargin(largestMagnitude(o), gridSize_), reach_ = largestMagnitude(speed_);
     c_ = {0, 0, 0};
     shift_ = depth_ - 1;
     starting_ = true;
