@@ -54,6 +54,8 @@ struct Slab {
 };
 
 constexpr uint32_t kNoSlab = 0;
+// Nodes 2^kLeastSlabShift = 8 voxels wide and more carry slabs.
+constexpr int kLeastSlabShift = 3;
 
 inline double slabNormalCoordinate(uint32_t code) { return std::min(1.0, (double(code) - 31.0) * (1.0 / 31.0)); }
 

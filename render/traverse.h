@@ -296,7 +296,7 @@ class RayWalk {
         // inside the child, the walk goes on from there (as from a tMin:
         // a hit before it crosses a plane is traced again without slabs,
         // which no conservative slab allows).
-        if (shift >= 3 && slabs_) {
+        if (shift >= kLeastSlabShift && slabs_) {
           const double from = slabEntry(Tree::slab(child), c0, c1, c2, half);
           if (!(from < kNoLimit)) return pass(c0, c1, c2, half);
           if (from > t_) t_ = from, axis_ = -1, skipped_ = true;

@@ -210,6 +210,55 @@ class WideWalk {
     __builtin_prefetch(entries + laneOf<k>(last));
   }
 
+  // RayWalk::slabEntry in each lane of `slabbed`, operation for operation,
+  // for the cube `half` wide with centre `middle`, entered at t and left
+  // at tNext: the lanes whose ray passes by the slab (passBy), and the time
+  // each goes on from (from), later than t in the lanes of `advance`.
+  struct SlabStep {
+    __m256i passBy, advance;
+    __m256d from;
+  };
+  SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, __m256i slabBits, __m256i slabbed, const __m256d (&middle)[3], __m256i half, __m256d t,
+                                        __m256d tNext) {
+    const __m256i sixBits = _mm256_set1_epi64x(63);
+    const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
+    const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+    const __m256d zeroD = _mm256_setzero_pd();
+    const __m256d ca = _mm256_min_pd(_mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, sixBits)), thirtyOne), overThirtyOne), unit);
+    const __m256d cb = _mm256_min_pd(
+        _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), sixBits)), thirtyOne), overThirtyOne), unit);
+    const __m256d normal[3] = {_mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit), _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
+                               _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
+    const __m256d least = _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
+    const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), sixBits)), overSixtyThree));
+    const __m256d slabHi =
+        _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), sixBits)), overSixtyThree));
+    __m256d along = zeroD, rate = zeroD;
+    for (int a = 0; a < 3; ++a) {
+      const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
+      along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), middle[a])));
+      rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
+    }
+    const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
+    const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
+    const __m256d width = toDouble(half);
+    const __m256d margin =
+        _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
+    const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, lift)), margin);
+    const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, lift)), margin);
+    const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
+    const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
+                                        _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
+    const __m256d ahead =
+        _mm256_mul_pd(_mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate), _mm256_set1_pd(1 - 1e-9));
+    const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove), _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
+    SlabStep step;
+    step.from = _mm256_blendv_pd(t, _mm256_min_pd(_mm256_add_pd(t, ahead), tNext), meets);
+    step.passBy = _mm256_and_si256(slabbed, asInts(misses));
+    step.advance = _mm256_andnot_si256(step.passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(step.from, t, _CMP_GT_OQ))));
+    return step;
+  }
+
   SVODAG_AVX2 void loop() {
     for (int g = 0; g < kGroups; ++g)
       for (int lane = 0; lane < kLanes; ++lane) park(g, lane), refill(g, lane);
@@ -282,46 +331,12 @@ class WideWalk {
     // its voxels go past it instead, lanes that meet the slab only inside
     // it go down and on from there.
     const __m256i slabBits = _mm256_srli_epi64(child, Tree::kSlabShift);
-    const __m256i slabbed = _mm256_andnot_si256(_mm256_cmpeq_epi64(slabBits, zero), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, two)));
-    __m256i passBy = zero, advance = zero;
-    __m256d from = t;
-    if (!_mm256_testz_si256(slabbed, slabbed)) {
-      const __m256i six = _mm256_set1_epi64x(63);
-      const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
-      const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
-      const __m256d zeroD = _mm256_setzero_pd();
-      const __m256d ca = _mm256_min_pd(_mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, six)), thirtyOne), overThirtyOne), unit);
-      const __m256d cb = _mm256_min_pd(
-          _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), six)), thirtyOne), overThirtyOne), unit);
-      const __m256d normal[3] = {_mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit), _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
-                                 _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
-      const __m256d least = _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
-      const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), six)), overSixtyThree));
-      const __m256d slabHi =
-          _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), six)), overSixtyThree));
-      __m256d along = zeroD, rate = zeroD;
-      for (int a = 0; a < 3; ++a) {
-        const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
-        along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), middle[a])));
-        rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
-      }
-      const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
-      const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
-      const __m256d width = toDouble(half);
-      const __m256d margin =
-          _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
-      const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, lift)), margin);
-      const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, lift)), margin);
-      const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
-      const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
-                                          _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
-      const __m256d ahead =
-          _mm256_mul_pd(_mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate), _mm256_set1_pd(1 - 1e-9));
-      const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove), _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
-      from = _mm256_blendv_pd(t, _mm256_min_pd(_mm256_add_pd(t, ahead), tNext), meets);
-      passBy = _mm256_and_si256(slabbed, asInts(misses));
-      advance = _mm256_andnot_si256(passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(from, t, _CMP_GT_OQ))));
-    }
+    const __m256i slabbed = _mm256_andnot_si256(
+        _mm256_cmpeq_epi64(slabBits, zero), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, _mm256_set1_epi64x(kLeastSlabShift - 1))));
+    SlabStep slab{zero, zero, t};
+    if (!_mm256_testz_si256(slabbed, slabbed)) slab = slabEntry(l, slabBits, slabbed, middle, half, t, tNext);
+    const __m256i passBy = slab.passBy, advance = slab.advance;
+    const __m256d from = slab.from;
     const __m256i goesDown = _mm256_andnot_si256(passBy, down), goesPast = _mm256_or_si256(pass, passBy);
     const __m256d tDown = _mm256_blendv_pd(t, from, _mm256_castsi256_pd(advance));
 
@@ -368,8 +383,7 @@ class WideWalk {
     shift = pick(pick(shift, shiftDown, goesDown), up, passOn);
     ref = pick(pick(ref, child, goesDown), refUp, passOn);
     mask = pick(pick(mask, childMask, goesDown), maskUp, passOn);
-    t = _mm256_blendv_pd(_mm256_blendv_pd(t, tDown, _mm256_castsi256_pd(advance)), _mm256_max_pd(tNext, t),
-                         _mm256_castsi256_pd(passOn));  // std::max(t, tNext)
+    t = _mm256_blendv_pd(tDown, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext), or where the slab sends it
     axis = pick(pick(axis, all, advance), _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
     starting = _mm256_andnot_si256(passOn, starting);
     const __m256i skipped = _mm256_or_si256(loadI(l.skipped), advance);
