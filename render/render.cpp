@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <atomic>
@@ -184,6 +185,48 @@ Vec3 CameraRays::directionAt(double x, double y) const {
   return normalize(add(forward, add(scale(right, u), scale(up, v))));
 }
 
+namespace {
+
+// CameraRays::directionAt's arithmetic for four pixels of a row at once,
+// operation for operation (none fused; each is exactly rounded at any
+// width), so every direction is the same bits as the scalar one's.
+[[gnu::target("avx2")]] void directionsInLanes(const CameraRays& c, int x0, int y0, int x1, int y1, Vec3* out) {
+  const int across = x1 - x0;
+  __m256d across4[2];  // u of each column, the same on every row
+  for (int k = 0; k < across; k += 4) {
+    const __m256d x = _mm256_add_pd(_mm256_setr_pd(x0 + k, x0 + k + 1, x0 + k + 2, x0 + k + 3), _mm256_set1_pd(0.5));
+    across4[k / 4] = _mm256_mul_pd(
+        _mm256_mul_pd(_mm256_sub_pd(_mm256_div_pd(_mm256_mul_pd(_mm256_set1_pd(2), x), _mm256_set1_pd(c.width)), _mm256_set1_pd(1)),
+                      _mm256_set1_pd(c.tanHalfFov)),
+        _mm256_set1_pd(c.aspect));
+  }
+  for (int y = y0; y < y1; ++y) {
+    const double v = (1 - 2 * (y + 0.5) / c.height) * c.tanHalfFov;
+    for (int k = 0; k < across; k += 4) {
+      const __m256d u = across4[k / 4];
+      __m256d d[3];
+      for (int a = 0; a < 3; ++a)
+        d[a] = _mm256_add_pd(_mm256_set1_pd(c.forward[a]),
+                             _mm256_add_pd(_mm256_mul_pd(_mm256_set1_pd(c.right[a]), u), _mm256_set1_pd(c.up[a] * v)));
+      const __m256d squared = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])), _mm256_mul_pd(d[2], d[2]));
+      const __m256d inverse = _mm256_div_pd(_mm256_set1_pd(1), _mm256_sqrt_pd(squared));
+      alignas(32) double lanes[3][4];
+      for (int a = 0; a < 3; ++a) _mm256_store_pd(lanes[a], _mm256_mul_pd(d[a], inverse));
+      for (int i = 0; i < 4 && k + i < across; ++i) *out++ = {lanes[0][i], lanes[1][i], lanes[2][i]};
+    }
+  }
+}
+
+}  // namespace
+
+void CameraRays::directions(int x0, int y0, int x1, int y1, Vec3* out) const {
+  if (x1 - x0 > 8) throw Error(ErrorKind::Internal, "CameraRays::directions: more than 8 pixels across");
+  static const bool lanes = __builtin_cpu_supports("avx2");
+  if (lanes) return directionsInLanes(*this, x0, y0, x1, y1, out);
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) *out++ = direction(x, y);
+}
+
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& box) {
   const Camera& cam = scene.camera;
   CameraRays out;
@@ -253,6 +296,7 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
   // with a cone, no smaller than any cube a cone stops at, so that a beam
   // never starts inside such a cube).
   constexpr int kTile = 16, kBeam = 8;
+  static const std::array<RayHit, kBeam * kBeam> kMisses{};  // an empty beam's hits: none, no step
   const Box box = framingBox(tracer);
   const auto [nearT, farT] = distancesTo(box, camera.eye);
   const double pixelSlope = 2 * camera.tanHalfFov / camera.height;
@@ -288,15 +332,15 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
           // The beam's rays traced together; an empty beam's all miss and
           // are not even set up.
           std::array<Vec3, kBeam * kBeam> directions;
+          const size_t count = size_t(bx1 - bx) * size_t(by1 - by);
+          camera.directions(bx, by, bx1, by1, directions.data());
+          if (tStart == kNoLimit) {
+            sink.beam(worker, bx, by, bx1, by1, std::span(directions.data(), count), std::span(kMisses.data(), count));
+            continue;
+          }
           std::array<RayHit, kBeam * kBeam> found;
-          size_t count = 0;
-          for (int y = by; y < by1; ++y)
-            for (int x = bx; x < bx1; ++x) directions[count++] = camera.direction(x, y);
-          if (tStart == kNoLimit)
-            std::fill_n(found.begin(), count, RayHit{});
-          else
-            tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(directions.data(), count)), kNoLimit, coneSlope, tStart,
-                             std::span(found.data(), count));
+          tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(directions.data(), count)), kNoLimit, coneSlope, tStart,
+                           std::span(found.data(), count));
           for (size_t i = 0; i < count; ++i) mySteps += found[i].steps, myHits += found[i].hit;
           sink.beam(worker, bx, by, bx1, by1, std::span(directions.data(), count), std::span(found.data(), count));
         }

@@ -102,6 +102,10 @@ struct CameraRays {
   Vec3 direction(int x, int y) const { return directionAt(x + 0.5, y + 0.5); }
   // Through any point of the image: pixel (x, y) spans [x, x + 1) x [y, y + 1).
   Vec3 directionAt(double x, double y) const;
+  // direction(x, y) for the pixels x0 <= x < x1 (at most 8), y0 <= y < y1,
+  // row by row into out: the same bits, four pixels at a time where the
+  // processor has AVX2.
+  void directions(int x0, int y0, int x1, int y1, Vec3* out) const;
 };
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& occupied);
 

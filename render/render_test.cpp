@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <filesystem>
 #include <optional>
@@ -214,6 +215,34 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     const size_t dark = size_t(std::count_if(a.rgb.begin(), a.rgb.end(), [](float c) { return c < 0.3f; }));
     EXPECT_GT(dark, 1000u);  // shadows and occlusion are in the picture
   }
+}
+
+TEST(Render, ABeamsDirectionsAreEachPixelsToTheBit) {
+  // The lanes' arithmetic is the scalar one's, operation for operation:
+  // beams at the image's edge (fewer than 8 or 4 pixels across), odd
+  // sizes, wide and narrow fields of view, a tilted camera.
+  const WorldTransform identity;
+  for (const double fov : {30.0, 100.0, 170.0})
+    for (const int width : {1, 3, 13, 64}) {
+      Scene scene = lookAt({-20.5, 70.25, 130}, {32, 31, 30}, {0.2, 1, 0.1}, width);
+      scene.height = width + 5;
+      scene.camera.fovDegrees = fov;
+      const CameraRays camera = cameraRays(scene, identity, Box{{0, 0, 0}, {64, 64, 64}});
+      for (int y0 = 0; y0 < scene.height; y0 += 8)
+        for (int x0 = 0; x0 < width; x0 += 8) {
+          const int x1 = std::min(x0 + 8, width), y1 = std::min(y0 + 8, scene.height);
+          std::array<Vec3, 64> beam;
+          beam.fill({NAN, NAN, NAN});
+          camera.directions(x0, y0, x1, y1, beam.data());
+          size_t i = 0;
+          for (int y = y0; y < y1; ++y)
+            for (int x = x0; x < x1; ++x, ++i) {
+              const Vec3 one = camera.direction(x, y);
+              for (size_t a = 0; a < 3; ++a) ASSERT_EQ(std::bit_cast<uint64_t>(beam[i][a]), std::bit_cast<uint64_t>(one[a])) << fov << " " << x << " " << y;
+            }
+          for (; i < beam.size(); ++i) EXPECT_TRUE(std::isnan(beam[i][0])) << "written past the beam";
+        }
+    }
 }
 
 TEST(Render, FarCamerasAndWideConesStillFinish) {
