@@ -16,9 +16,10 @@
 // the child's block index shifted over its 8-bit mask, a level above the
 // bricks the brick itself, and below that the 2x2x2 group's byte; entries()
 // gives the blocks. Rays with a cone are not walked here (the caller sees
-// to it). RayWalk::start sets each ray up, in the node the batch shares
-// where it can; the rare ray that does not move along all three axes is
-// then walked alone by RayWalk.
+// to it). Rays are set up four at a time (prepare(): RayWalk::start's
+// arithmetic, operation for operation, in the node the batch shares where
+// it can); the rare ray that does not move along all three axes is walked
+// alone by RayWalk.
 #include <immintrin.h>
 
 #include <array>
@@ -70,22 +71,179 @@ class WideWalk {
     alignas(32) int64_t mask[(kMaxDepth + 1) * kLanes];
   };
 
+  // Four rays of the batch set up at once (prepare()), as RayWalk::start
+  // sets each up, for the lanes to take one at a time.
+  enum Kind : int64_t { kMisses = 0, kInLanes = 1, kAlone = 2 };
+  struct Prepared {
+    alignas(32) int64_t c[3][kLanes];
+    alignas(32) int64_t shift[kLanes], flip[kLanes], axis[kLanes], skipped[kLanes], shared[kLanes], kind[kLanes];
+    alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes], speed[3][kLanes], sign[3][kLanes];
+    alignas(32) double slabMargin[kLanes], reach[kLanes];
+    size_t first = 0;      // the ray in lane 0
+    int count = 0, taken = 0;
+  };
+
   // Finishes lane `lane`'s ray (when it has one) and starts the next ray
   // that needs steps in it; rays the lanes cannot take are walked alone.
   void refill(int g, int lane) {
     if (groups_[g].lanes.busy[lane]) finish(g, lane);
     groups_[g].lanes.busy[lane] = 0;
-    while (next_ < rays_.size()) {
-      const size_t i = next_++;
-      const bool started = scalar_.start(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, tMin_, &shared_);
-      if (started && scalar_.allMoving()) {
+    for (;;) {
+      if (prepared_.taken == prepared_.count) {
+        if (nextToPrepare_ >= rays_.size()) return;
+        prepare(nextToPrepare_);
+        nextToPrepare_ += kLanes;
+      }
+      const int k = prepared_.taken++;
+      const size_t i = prepared_.first + size_t(k);
+      if (prepared_.kind[k] == kInLanes) {
         groups_[g].ray[size_t(lane)] = i;
-        load(g, lane);
+        loadPrepared(g, lane, k);
         return;
       }
+      if (prepared_.kind[k] == kMisses) {
+        hits_[i] = RayHit{};
+        continue;
+      }
+      const bool started = scalar_.start(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, tMin_, &shared_);
       if (started) scalar_.run(tree_);
       hits_[i] = scalar_.retrace() ? fromTheOrigin(i) : scalar_.result();
     }
+  }
+
+  // RayWalk::start for rays first.. first + 3 of the batch (those there
+  // are), operation for operation, into prepared_: each ray's kind, and for
+  // those the lanes take, the state the scalar walk would start in. A
+  // ray that does not move along all three axes, or is no ray (a
+  // coordinate not finite), goes through RayWalk::start itself (kAlone).
+  SVODAG_AVX2 void prepare(size_t first) {
+    Prepared& p = prepared_;
+    p.first = first, p.taken = 0;
+    p.count = int(std::min<size_t>(kLanes, rays_.size() - first));
+    const int depth = tree_.depth();
+    const int64_t gridSize = int64_t{1} << depth;
+    if (tree_.empty() || bounds_.empty()) {
+      for (int k = 0; k < kLanes; ++k) p.kind[k] = kMisses;
+      return;
+    }
+    alignas(32) double o[3][kLanes], d[3][kLanes];
+    for (int k = 0; k < kLanes; ++k) {
+      const size_t i = first + size_t(std::min(k, p.count - 1));  // spare lanes repeat the last ray
+      for (int a = 0; a < 3; ++a) o[a][k] = rays_.origin(i)[size_t(a)], d[a][k] = rays_.direction(i)[size_t(a)];
+    }
+    const __m256d zero = _mm256_setzero_pd(), unit = _mm256_set1_pd(1.0), grid = _mm256_set1_pd(double(gridSize));
+    const __m256d noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+    __m256d origin[3], direction[3], speed[3], mirrored[3], inverse[3], negative[3];
+    __m256d lanesTake = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int a = 0; a < 3; ++a) {
+      origin[a] = _mm256_load_pd(o[a]), direction[a] = _mm256_load_pd(d[a]);
+      // Finite: x - x is 0 (infinity and NaN give NaN). Moving: |d| no
+      // smaller than the least normal double.
+      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(_mm256_sub_pd(origin[a], origin[a]), zero, _CMP_EQ_OQ));
+      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(_mm256_sub_pd(direction[a], direction[a]), zero, _CMP_EQ_OQ));
+      speed[a] = _mm256_and_pd(direction[a], noSign);
+      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(speed[a], _mm256_set1_pd(std::numeric_limits<double>::min()), _CMP_GE_OQ));
+      negative[a] = _mm256_cmp_pd(direction[a], zero, _CMP_LT_OQ);
+      mirrored[a] = _mm256_blendv_pd(origin[a], _mm256_sub_pd(grid, origin[a]), negative[a]);
+      inverse[a] = _mm256_div_pd(unit, speed[a]);
+    }
+    // Into the box of the set voxels (mirrored on the axes the ray runs
+    // backwards along).
+    __m256d t = zero, tExit = _mm256_set1_pd(std::numeric_limits<double>::infinity());
+    __m256i axis = _mm256_set1_epi64x(-1);
+    for (int a = 0; a < 3; ++a) {
+      const __m256d lo = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.lo[a])), _mm256_set1_pd(double(gridSize - bounds_.hi[a])), negative[a]);
+      const __m256d hi = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.hi[a])), _mm256_set1_pd(double(gridSize - bounds_.lo[a])), negative[a]);
+      const __m256d t0 = _mm256_mul_pd(_mm256_sub_pd(lo, mirrored[a]), inverse[a]), t1 = _mm256_mul_pd(_mm256_sub_pd(hi, mirrored[a]), inverse[a]);
+      const __m256d later = _mm256_cmp_pd(t0, t, _CMP_GT_OQ);
+      t = _mm256_blendv_pd(t, t0, later);
+      axis = pick(axis, _mm256_set1_epi64x(a), asInts(later));
+      tExit = _mm256_min_pd(t1, tExit);  // std::min(tExit, t1)
+    }
+    const __m256d skipped = _mm256_cmp_pd(_mm256_set1_pd(tMin_), t, _CMP_GT_OQ);
+    t = _mm256_blendv_pd(t, _mm256_set1_pd(tMin_), skipped);
+    axis = pick(axis, _mm256_set1_epi64x(-1), asInts(skipped));
+    const __m256d starts = _mm256_andnot_pd(_mm256_cmp_pd(t, _mm256_set1_pd(timeLimit_), _CMP_GT_OQ), _mm256_cmp_pd(t, tExit, _CMP_LE_OQ));
+    const __m256d farthest = _mm256_max_pd(_mm256_max_pd(_mm256_and_pd(origin[0], noSign), _mm256_and_pd(origin[1], noSign)), _mm256_and_pd(origin[2], noSign));
+    const __m256d reach = _mm256_max_pd(_mm256_max_pd(speed[0], speed[1]), speed[2]);
+    _mm256_store_pd(p.slabMargin, _mm256_mul_pd(_mm256_set1_pd(1e-9), _mm256_add_pd(farthest, _mm256_mul_pd(_mm256_set1_pd(2.0), grid))));
+    _mm256_store_pd(p.reach, reach);
+
+    // In the batch's shared start node where the start point lies inside it
+    // by the margin, else at the root.
+    __m256i c[3] = {_mm256_setzero_si256(), _mm256_setzero_si256(), _mm256_setzero_si256()};
+    __m256i shift = _mm256_set1_epi64x(depth - 1), inShared = _mm256_setzero_si256();
+    if (shared_.shift >= 0 && shared_.shift < depth - 1) {
+      const int64_t size = int64_t{2} << shared_.shift;
+      const __m256d margin = _mm256_mul_pd(_mm256_set1_pd(1e-9), _mm256_add_pd(_mm256_add_pd(farthest, _mm256_mul_pd(t, reach)), grid));
+      __m256d inside = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+      for (int a = 0; a < 3; ++a) {
+        const __m256d at = _mm256_add_pd(origin[a], _mm256_mul_pd(t, direction[a]));
+        inside = _mm256_and_pd(inside, _mm256_cmp_pd(at, _mm256_add_pd(_mm256_set1_pd(double(shared_.lo[a])), margin), _CMP_GE_OQ));
+        inside = _mm256_and_pd(inside, _mm256_cmp_pd(at, _mm256_sub_pd(_mm256_set1_pd(double(shared_.lo[a] + size)), margin), _CMP_LE_OQ));
+      }
+      inShared = asInts(inside);
+      for (int a = 0; a < 3; ++a)
+        c[a] = pick(_mm256_setzero_si256(),
+                    pick(_mm256_set1_epi64x(shared_.lo[a]), _mm256_set1_epi64x(gridSize - size - shared_.lo[a]), asInts(negative[a])), inShared);
+      shift = pick(shift, _mm256_set1_epi64x(shared_.shift), inShared);
+    }
+    // RayWalk::pickChild, at the start: on a mid-plane, the upper half.
+    const __m256i half = _mm256_sllv_epi64(_mm256_set1_epi64x(1), shift);
+    for (int a = 0; a < 3; ++a) {
+      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), mirrored[a]), inverse[a]);
+      const __m256d upper = _mm256_or_pd(_mm256_cmp_pd(m, t, _CMP_LT_OQ), _mm256_cmp_pd(m, t, _CMP_EQ_OQ));
+      c[a] = _mm256_add_epi64(c[a], _mm256_and_si256(half, asInts(upper)));
+    }
+    __m256i flip = _mm256_setzero_si256();
+    for (int a = 0; a < 3; ++a) {
+      storeI(p.c[a], c[a]);
+      _mm256_store_pd(p.base[a], mirrored[a]);
+      _mm256_store_pd(p.scale[a], inverse[a]);
+      _mm256_store_pd(p.speed[a], speed[a]);
+      _mm256_store_pd(p.sign[a], _mm256_blendv_pd(unit, _mm256_set1_pd(-1.0), negative[a]));
+      flip = _mm256_or_si256(flip, _mm256_and_si256(asInts(negative[a]), _mm256_set1_epi64x(int64_t{1} << a)));
+    }
+    storeI(p.shift, shift), storeI(p.flip, flip), storeI(p.axis, axis), storeI(p.skipped, asInts(skipped)), storeI(p.shared, inShared);
+    _mm256_store_pd(p.t, t);
+    const __m256i kind = pick(_mm256_set1_epi64x(kAlone), _mm256_and_si256(asInts(starts), _mm256_set1_epi64x(kInLanes)), asInts(lanesTake));
+    storeI(p.kind, kind);
+  }
+
+  // Prepared ray k into lane `lane`: the walk's state and its stack.
+  void loadPrepared(int g, int lane, int k) {
+    const Prepared& p = prepared_;
+    Lanes& l = groups_[g].lanes;
+    Stacks& stacks = groups_[g].stacks;
+    for (int a = 0; a < 3; ++a) {
+      l.c[a][lane] = p.c[a][k];
+      l.base[a][lane] = l.origin[a][lane] = p.base[a][k];
+      l.scale[a][lane] = p.scale[a][k];
+      l.speed[a][lane] = p.speed[a][k];
+      l.sign[a][lane] = p.sign[a][k];
+    }
+    l.slabMargin[lane] = p.slabMargin[k];
+    l.reach[lane] = p.reach[k];
+    const int shift = int(p.shift[k]), depth = tree_.depth();
+    if (p.shared[k]) {
+      for (int s = shift; s < depth; ++s) {
+        stacks.ref[s * kLanes + lane] = int64_t(shared_.path[size_t(s)].ref);
+        stacks.mask[s * kLanes + lane] = int64_t(shared_.path[size_t(s)].mask);
+      }
+    } else {
+      stacks.ref[(depth - 1) * kLanes + lane] = int64_t(tree_.root());
+      stacks.mask[(depth - 1) * kLanes + lane] = int64_t(tree_.mask(0, tree_.root()));
+    }
+    l.shift[lane] = shift;
+    l.ref[lane] = stacks.ref[shift * kLanes + lane];
+    l.mask[lane] = stacks.mask[shift * kLanes + lane];
+    l.flip[lane] = p.flip[k];
+    l.steps[lane] = 0;
+    l.axis[lane] = p.axis[k];
+    l.starting[lane] = -1;
+    l.skipped[lane] = p.skipped[k] ? -1 : 0;
+    l.busy[lane] = -1;
+    l.t[lane] = p.t[k];
   }
 
   // Ray i traced again from t = 0: its hit came before the batch's start
@@ -103,37 +261,6 @@ class WideWalk {
     l.starting[lane] = l.skipped[lane] = l.busy[lane] = l.hit[lane] = 0;
     l.t[lane] = 0;
     groups_[g].stacks.ref[kSpareRow * kLanes + lane] = groups_[g].stacks.mask[kSpareRow * kLanes + lane] = 0;
-  }
-
-  // The scalar walk, just started, into lane `lane`.
-  void load(int g, int lane) {
-    const RayWalk<Tree>& w = scalar_;
-    Lanes& l = groups_[g].lanes;
-    Stacks& stacks = groups_[g].stacks;
-    for (int a = 0; a < 3; ++a) {
-      l.c[a][lane] = w.c_[size_t(a)];
-      l.base[a][lane] = w.base_[size_t(a)];
-      l.scale[a][lane] = w.scale_[size_t(a)];
-      l.origin[a][lane] = w.origin_[size_t(a)];
-      l.speed[a][lane] = w.speed_[size_t(a)];
-      l.sign[a][lane] = w.sign_[size_t(a)];
-    }
-    l.slabMargin[lane] = w.slabMargin_;
-    l.reach[lane] = w.reach_;
-    l.shift[lane] = w.shift_;
-    l.ref[lane] = int64_t(w.stack_[size_t(w.shift_)].ref);
-    l.mask[lane] = int64_t(w.stack_[size_t(w.shift_)].mask);
-    l.flip[lane] = w.flip_;
-    l.steps[lane] = int64_t(w.result_.steps);
-    l.axis[lane] = w.axis_;
-    l.starting[lane] = w.starting_ ? -1 : 0;
-    l.skipped[lane] = w.skipped_ ? -1 : 0;
-    l.busy[lane] = -1;
-    l.t[lane] = w.t_;
-    for (int s = w.shift_; s < w.depth_; ++s) {
-      stacks.ref[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].ref);
-      stacks.mask[s * kLanes + lane] = int64_t(w.stack_[size_t(s)].mask);
-    }
   }
 
   // Lane `lane` stopped: on a voxel (hit[lane]) or a miss.
@@ -416,7 +543,8 @@ class WideWalk {
     std::array<size_t, kLanes> ray{};
   };
   std::array<Group, kGroups> groups_;
-  size_t next_ = 0;
+  Prepared prepared_;
+  size_t nextToPrepare_ = 0;
 };
 
 #undef SVODAG_AVX2
