@@ -359,7 +359,8 @@ class TreeTracer final : public Tracer {
     // a time keeps its state in registers and is faster. The wide walk
     // (vector lanes) beats both on a beam's rays.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
-    if constexpr (kWide) wide_ = ways_ == 0 && __builtin_cpu_supports("avx2");
+    lanes_ = ways_ == 0 && __builtin_cpu_supports("avx2");
+    if constexpr (kWide) wide_ = lanes_;
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
     if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }
@@ -382,7 +383,7 @@ class TreeTracer final : public Tracer {
   }
   double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
                    int64_t cellSize) const override {
-    return detail::beamStart(tree_, bounds_, origin, corners, cellSize);
+    return detail::beamStart(tree_, bounds_, origin, corners, cellSize, lanes_);
   }
   uint64_t bytes() const override { return bytes_; }
   const VoxelBox& bounds() const override { return bounds_; }
@@ -402,6 +403,9 @@ class TreeTracer final : public Tracer {
   uint64_t bytes_;
   int ways_;  // rays traceMany walks at once
   bool wide_ = false;
+  // AVX2 where the processor has it and no interleave was asked for: beam
+  // starts test a node's eight children in vector lanes (the same bound).
+  bool lanes_ = false;
 };
 
 // The view of a mask-pointer DAG encoding, and its leaves when they had to

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -295,6 +296,60 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
       EXPECT_GT(ownOriginStepsSaved, 10u);  // also by rays from their own origins
     }
   EXPECT_THROW(makeDagTracer(dag.view(), DagLayout::InPlace, 5), Error);
+}
+
+TEST(Trace, BeamStartsAreTheSameInVectorLanesAndBoundEveryRayOfTheBeam) {
+  // Pyramids from random eyes through random small squares of directions:
+  // the tracer's own choice (on AVX2, a node's children tested in vector
+  // lanes) gives the scalar bound to the bit, and no ray through the
+  // pyramid hits nearer than it.
+  std::mt19937_64 random(4242);
+  const Scattered scattered = scatteredVoxels(random);
+  const Dag dag = reduceToDag(buildSvo(scattered.set));
+  std::uniform_real_distribution<double> position(-40, 72), unit(-1, 1), width(0.001, 0.3), part(0, 1);
+  for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing}) {
+    const auto lanes = makeDagTracer(dag.view(), layout, 0), scalar = makeDagTracer(dag.view(), layout, 1);
+    int bounded = 0, empty = 0;
+    for (int beam = 0; beam < 3000; ++beam) {
+      const std::array<double, 3> eye = {position(random), position(random), position(random)};
+      const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
+      std::array<double, 3> forward, right, up;
+      for (int a = 0; a < 3; ++a) forward[a] = double(v[a]) + 0.5 + 3 * unit(random) - eye[a];
+      for (int a = 0; a < 3; ++a) right[a] = unit(random), up[a] = unit(random);
+      const double w = width(random);
+      std::array<std::array<double, 3>, 4> corners;
+      const double su[4] = {-1, 1, 1, -1}, sv[4] = {-1, -1, 1, 1};
+      for (int k = 0; k < 4; ++k)
+        for (int a = 0; a < 3; ++a) corners[size_t(k)][a] = forward[a] + w * (su[k] * right[a] + sv[k] * up[a]);
+      for (auto& c : corners) {
+        const double length = std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+        for (double& x : c) x /= length;
+      }
+      const int64_t cell = int64_t{1} << (random() % 4);
+      const double tLanes = lanes->beamStart(eye, corners, cell), tScalar = scalar->beamStart(eye, corners, cell);
+      ASSERT_EQ(std::bit_cast<uint64_t>(tLanes), std::bit_cast<uint64_t>(tScalar)) << beam;
+      if (tScalar == kNoLimit) {
+        ++empty;
+        continue;
+      }
+      ++bounded;
+      // Rays through the pyramid (blends of its corners) hit no nearer.
+      for (int r = 0; r < 8; ++r) {
+        const double a = part(random), b = part(random);
+        std::array<double, 3> d;
+        for (int k = 0; k < 3; ++k)
+          d[k] = (1 - b) * ((1 - a) * corners[0][k] + a * corners[1][k]) + b * ((1 - a) * corners[3][k] + a * corners[2][k]);
+        const double length = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        for (double& x : d) x /= length;
+        const RayHit h = scalar->trace(eye, d);
+        if (h.hit) {
+          ASSERT_GE(h.t, tScalar) << beam;
+        }
+      }
+    }
+    EXPECT_GT(bounded, 300);
+    EXPECT_GT(empty, 300);
+  }
 }
 
 TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {

@@ -42,6 +42,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <immintrin.h>
 #include <limits>
 #include <utility>
 
@@ -554,9 +555,72 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays
 // still put a voxel before the bound (a ray grazing the nearest cube's edge
 // at a pathological angle), traverse() sees it hit at its very start and
 // traces that ray again from 0.
+// beamStart's pyramid: its apex, and for each side plane i the offsets of
+// the farthest corner of a child (octant) from its parent's corner along
+// the plane's normal, per unit of the child's width, and the margin.
+struct Pyramid {
+  const std::array<double, 3>& apex;
+  const std::array<std::array<double, 8>, 4>& offset;
+  const std::array<double, 4>& margin;
+};
+// Squared distance from p to the cube [lo, lo + size) along one axis,
+// added to sum: the one formula of beamStart.
+inline double addGapSquared(double sum, double p, double lo, double hi) {
+  const double gap = std::max({lo - p, p - hi, 0.0});
+  return sum + gap * gap;
+}
+// The children (a bit per octant) of the node with corner q, their cubes
+// `half` wide, that are not outside a side plane of the pyramid
+// (nodeValue[i]: plane i's value at q), and each one's squared distance
+// from the apex.
+inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>& nodeValue, const std::array<int64_t, 3>& q, int64_t half,
+                                  std::array<double, 8>& distances) {
+  uint32_t inside = 0;
+  for (int octant = 0; octant < 8; ++octant) {
+    bool out = false;
+    for (int i = 0; i < 4; ++i) out |= nodeValue[size_t(i)] + double(half) * p.offset[size_t(i)][size_t(octant)] < -p.margin[size_t(i)];
+    inside |= uint32_t(!out) << octant;
+    double sum = 0;
+    for (int a = 0; a < 3; ++a) {
+      const int64_t lo = q[size_t(a)] + (octant >> a & 1) * half;
+      sum = addGapSquared(sum, p.apex[size_t(a)], double(lo), double(lo + half));
+    }
+    distances[size_t(octant)] = sum;
+  }
+  return inside;
+}
+// The same, the same operations, for octants 0-3 and 4-7 in AVX2 lanes.
+[[gnu::target("avx2")]] inline uint32_t childrenInPyramidInLanes(const Pyramid& p, const std::array<double, 4>& nodeValue,
+                                                                 const std::array<int64_t, 3>& q, int64_t half, std::array<double, 8>& distances) {
+  const __m256d width = _mm256_set1_pd(double(half)), zero = _mm256_setzero_pd();
+  __m256d out[2] = {zero, zero};
+  for (int i = 0; i < 4; ++i)
+    for (int k = 0; k < 2; ++k)
+      out[k] = _mm256_or_pd(out[k], _mm256_cmp_pd(_mm256_add_pd(_mm256_set1_pd(nodeValue[size_t(i)]),
+                                                                _mm256_mul_pd(width, _mm256_loadu_pd(&p.offset[size_t(i)][size_t(4 * k)]))),
+                                                  _mm256_set1_pd(-p.margin[size_t(i)]), _CMP_LT_OQ));
+  // Octant bits on x and y within each half; z is the half.
+  const __m256d onX = _mm256_setr_pd(0, 1, 0, 1), onY = _mm256_setr_pd(0, 0, 1, 1);
+  for (int k = 0; k < 2; ++k) {
+    const __m256d bit[3] = {onX, onY, _mm256_set1_pd(double(k))};
+    __m256d sum = zero;
+    for (int a = 0; a < 3; ++a) {
+      // lo = q + bit * half, exact in a double as in the int64 (both far
+      // below 2^53).
+      const __m256d lo = _mm256_add_pd(_mm256_set1_pd(double(q[size_t(a)])), _mm256_mul_pd(bit[a], width));
+      const __m256d hi = _mm256_add_pd(lo, width);
+      const __m256d apex = _mm256_set1_pd(p.apex[size_t(a)]);
+      const __m256d gap = _mm256_max_pd(_mm256_max_pd(_mm256_sub_pd(lo, apex), _mm256_sub_pd(apex, hi)), zero);
+      sum = _mm256_add_pd(sum, _mm256_mul_pd(gap, gap));
+    }
+    _mm256_storeu_pd(&distances[size_t(4 * k)], sum);
+  }
+  return uint32_t(~(_mm256_movemask_pd(out[0]) | _mm256_movemask_pd(out[1]) << 4)) & 0xff;
+}
+
 template <class Tree>
 double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
-                 const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize) {
+                 const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize, bool lanes = false) {
   constexpr double kNone = std::numeric_limits<double>::infinity();
   if (tree.empty() || bounds.empty()) return kNone;
   using Ref = typename Tree::Ref;
@@ -591,6 +655,7 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
     }
     margin[size_t(i)] = 1e-9 * (std::abs(n[0]) + std::abs(n[1]) + std::abs(n[2])) * extent;
   }
+  const Pyramid pyramid{o, offset, margin};
   auto planeValue = [&](int i, const std::array<int64_t, 3>& q) {
     const V& n = normal[size_t(i)];
     return n[0] * (double(q[0]) - o[0]) + n[1] * (double(q[1]) - o[1]) + n[2] * (double(q[2]) - o[2]);
@@ -598,11 +663,7 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
   // Squared distance from o to the cube [lo, lo + size).
   auto distanceSquared = [&](const std::array<int64_t, 3>& lo, int64_t size) {
     double sum = 0;
-    for (int a = 0; a < 3; ++a) {
-      const double below = double(lo[size_t(a)]) - o[size_t(a)], above = o[size_t(a)] - double(lo[size_t(a)] + size);
-      const double gap = std::max({below, above, 0.0});
-      sum += gap * gap;
-    }
+    for (int a = 0; a < 3; ++a) sum = addGapSquared(sum, o[size_t(a)], double(lo[size_t(a)]), double(lo[size_t(a)] + size));
     return sum;
   };
   struct Node {
@@ -627,16 +688,17 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
     const uint32_t mask = tree.mask(node.level, node.ref);
     std::array<double, 4> nodeValue;
     for (int i = 0; i < 4; ++i) nodeValue[size_t(i)] = planeValue(i, node.corner);
+    // The children inside the pyramid, and their distances.
+    std::array<double, 8> distances;
+    const uint32_t inside = lanes ? childrenInPyramidInLanes(pyramid, nodeValue, node.corner, half, distances)
+                                  : childrenInPyramid(pyramid, nodeValue, node.corner, half, distances);
     std::array<Node, 8> children;
     int count = 0;
-    for (int octant = 0; octant < 8; ++octant) {
-      if (!(mask >> octant & 1)) continue;
-      bool out = false;
-      for (int i = 0; i < 4; ++i) out |= nodeValue[size_t(i)] + double(half) * offset[size_t(i)][size_t(octant)] < -margin[size_t(i)];
-      if (out) continue;
+    for (uint32_t left = inside & mask; left != 0; left &= left - 1) {
+      const int octant = std::countr_zero(left);
       std::array<int64_t, 3> c;
       for (int a = 0; a < 3; ++a) c[size_t(a)] = node.corner[size_t(a)] + (octant >> a & 1) * half;
-      const double dist = distanceSquared(c, half);
+      const double dist = distances[size_t(octant)];
       if (dist >= best) continue;
       if (half <= cellSize || node.level + 1 == depth) {
         best = dist;
