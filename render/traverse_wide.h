@@ -59,7 +59,7 @@ class WideWalk {
     alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
-    alignas(32) double origin[3][kLanes], speed[3][kLanes], sign[3][kLanes];  // for the slabs
+    alignas(32) double speed[3][kLanes], sign[3][kLanes];  // for the slabs (whose mirrored origin is base)
     alignas(32) double slabMargin[kLanes], reach[kLanes];
   };
   // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
@@ -217,7 +217,7 @@ class WideWalk {
     Stacks& stacks = groups_[g].stacks;
     for (int a = 0; a < 3; ++a) {
       l.c[a][lane] = p.c[a][k];
-      l.base[a][lane] = l.origin[a][lane] = p.base[a][k];
+      l.base[a][lane] = p.base[a][k];
       l.scale[a][lane] = p.scale[a][k];
       l.speed[a][lane] = p.speed[a][k];
       l.sign[a][lane] = p.sign[a][k];
@@ -254,7 +254,7 @@ class WideWalk {
   // lanes compute (and throw away) a step of it too, and read its spare row.
   void park(int g, int lane) {
     Lanes& l = groups_[g].lanes;
-    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.origin[a][lane] = 0, l.speed[a][lane] = 0, l.sign[a][lane] = 0;
+    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.speed[a][lane] = 0, l.sign[a][lane] = 0;
     l.slabMargin[lane] = l.reach[lane] = 0;
     l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = 0;
     l.axis[lane] = -1;
@@ -339,14 +339,15 @@ class WideWalk {
 
   // RayWalk::slabEntry in each lane of `slabbed`, operation for operation,
   // for the cube `half` wide with centre `middle`, entered at t and left
-  // at tNext: the lanes whose ray passes by the slab (passBy), and the time
-  // each goes on from (from), later than t in the lanes of `advance`.
+  // at tNext (`base`: the lanes' mirrored origins): the lanes whose ray
+  // passes by the slab (passBy), and the time each goes on from (from),
+  // later than t in the lanes of `advance`.
   struct SlabStep {
     __m256i passBy, advance;
     __m256d from;
   };
-  SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, __m256i slabBits, __m256i slabbed, const __m256d (&middle)[3], __m256i half, __m256d t,
-                                        __m256d tNext) {
+  SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, const __m256d (&base)[3], __m256i slabBits, __m256i slabbed, const __m256d (&middle)[3],
+                                        __m256i half, __m256d t, __m256d tNext) {
     const __m256i sixBits = _mm256_set1_epi64x(63);
     const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
     const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
@@ -363,7 +364,7 @@ class WideWalk {
     __m256d along = zeroD, rate = zeroD;
     for (int a = 0; a < 3; ++a) {
       const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
-      along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(_mm256_load_pd(l.origin[a]), middle[a])));
+      along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(base[a], middle[a])));
       rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
     }
     const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
@@ -461,7 +462,7 @@ class WideWalk {
     const __m256i slabbed = _mm256_andnot_si256(
         _mm256_cmpeq_epi64(slabBits, zero), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, _mm256_set1_epi64x(kLeastSlabShift - 1))));
     SlabStep slab{zero, zero, t};
-    if (!_mm256_testz_si256(slabbed, slabbed)) slab = slabEntry(l, slabBits, slabbed, middle, half, t, tNext);
+    if (!_mm256_testz_si256(slabbed, slabbed)) slab = slabEntry(l, base, slabBits, slabbed, middle, half, t, tNext);
     const __m256i passBy = slab.passBy, advance = slab.advance;
     const __m256d from = slab.from;
     const __m256i goesDown = _mm256_andnot_si256(passBy, down), goesPast = _mm256_or_si256(pass, passBy);
