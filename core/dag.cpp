@@ -84,6 +84,38 @@ VoxelSet decodeDag(const DagView& dag) {
   return set;
 }
 
+Svo svoOfDag(const DagView& dag) {
+  Svo svo;
+  svo.depth = dag.depth;
+  svo.interior.resize(dag.interior.size());
+  if (dag.interior.empty() || dag.interior[0].empty()) return svo;
+  // The references of one level's nodes, in the tree's order (breadth
+  // first, children in octant order, as buildSvo numbers them); the last
+  // interior level's children go straight to the leaves.
+  std::vector<uint32_t> level{0}, next;
+  for (size_t l = 0; l < dag.interior.size(); ++l) {
+    const std::span<const uint32_t> words = dag.interior[l];
+    const bool last = l + 1 == dag.interior.size();
+    std::vector<SvoNode>& nodes = svo.interior[l];
+    nodes.reserve(level.size());
+    next.clear();
+    for (const uint32_t ref : level) {
+      const uint32_t mask = childMaskOf(words[ref]);
+      const uint64_t first = last ? svo.leaves.size() : next.size();
+      if (first > UINT32_MAX) throw Error(ErrorKind::Usage, "octree level " + std::to_string(l + 1) + " exceeds 2^32 nodes");
+      nodes.push_back({uint32_t(first), uint8_t(mask)});
+      for (int i = 0, count = std::popcount(mask); i < count; ++i) {
+        if (last)
+          svo.leaves.push_back(dag.leaves[words[ref + 1 + size_t(i)]]);
+        else
+          next.push_back(words[ref + 1 + size_t(i)]);
+      }
+    }
+    level.swap(next);
+  }
+  return svo;
+}
+
 void checkDecodableInMemory(const DagView& dag, const std::string& what, double bytesPerBrick) {
   const double bricks = double(countTree(dag).svoNodesPerLevel.back());
   const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "core/svo.h"
 #include "core/voxel_set.h"
 
 namespace svodag {
@@ -61,6 +62,12 @@ TreeCounts countTree(const DagView& dag);
 
 // The voxels, in canonical brick form. Assumes a structurally valid DAG.
 VoxelSet decodeDag(const DagView& dag);
+
+// The same voxels as a tree: buildSvo(decodeDag(dag)), node for node,
+// expanded level by level from the DAG without the voxels in between (at
+// 65536³ a scan's bricks alone take 12 GB; the tree, half of it). Assumes a
+// structurally valid DAG; throws Error (Usage) past 2^32 nodes in a level.
+Svo svoOfDag(const DagView& dag);
 
 // A small file can describe 2^57 bricks. Throws Error (Usage) naming `what`
 // when decoding would need more than half of the machine's memory, at

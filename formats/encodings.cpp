@@ -31,6 +31,9 @@ namespace {
 
 class ByteWriter {
  public:
+  // Each encoder knows its size up front: reserved once, a large encoding
+  // never holds its old and its grown buffer at the same time.
+  explicit ByteWriter(uint64_t size) { bytes.reserve(size_t(size)); }
   template <class T>
   void put(T value) {
     const size_t at = bytes.size();
@@ -93,8 +96,7 @@ void decodePointerNode(const ByteReader& in, uint64_t wordOffset, int level, int
 }  // namespace
 
 std::vector<uint8_t> encodePointerSvo(const Svo& svo) {
-  ByteWriter out;
-  if (isEmpty(svo)) return out.bytes;
+  if (isEmpty(svo)) return {};
   // Levels in order, so the word offset of every node is known up front.
   std::vector<uint64_t> levelStart(svo.levelCount() + 1, 0);
   for (int l = 0; l < svo.levelCount(); ++l) {
@@ -102,6 +104,7 @@ std::vector<uint8_t> encodePointerSvo(const Svo& svo) {
     levelStart[l + 1] = levelStart[l] + words;
   }
   if (levelStart.back() > UINT32_MAX) throw Error(ErrorKind::Usage, "pointer SVO exceeds 2^32 words");
+  ByteWriter out(4 * levelStart.back());
   for (int l = 0; l + 1 < svo.levelCount(); ++l) {
     const uint64_t childWords = l + 2 < svo.levelCount() ? 8 : 2;
     for (const SvoNode& node : svo.interior[l]) {
@@ -127,11 +130,11 @@ VoxelSet decodePointerSvo(std::span<const uint8_t> bytes, int depth) {
 // --- mask-pointer SVO --------------------------------------------------------
 
 std::vector<uint8_t> encodeMaskPointerSvo(const Svo& svo) {
-  ByteWriter out;
-  if (isEmpty(svo)) return out.bytes;
+  if (isEmpty(svo)) return {};
   uint64_t interiorNodes = 0;
   for (const auto& level : svo.interior) interiorNodes += level.size();
   if (interiorNodes + svo.leaves.size() > UINT32_MAX) throw Error(ErrorKind::Usage, "mask-pointer SVO exceeds 2^32 nodes");
+  ByteWriter out(4 + 5 * interiorNodes + 8 * svo.leaves.size());
   out.put(static_cast<uint32_t>(interiorNodes));
   // Node indices run over all levels in order: interior nodes first, then leaves.
   uint64_t levelStart = 0;
@@ -188,8 +191,10 @@ VoxelSet decodeMaskPointerSvo(std::span<const uint8_t> bytes, int depth) {
 // --- breadth-first SVO -------------------------------------------------------
 
 std::vector<uint8_t> encodeBreadthFirstSvo(const Svo& svo) {
-  ByteWriter out;
-  if (isEmpty(svo)) return out.bytes;
+  if (isEmpty(svo)) return {};
+  uint64_t interiorNodes = 0;
+  for (const auto& level : svo.interior) interiorNodes += level.size();
+  ByteWriter out(interiorNodes + 8 * svo.leaves.size());
   for (const auto& level : svo.interior)
     for (const SvoNode& node : level) out.put(node.childMask);
   for (uint64_t mask : svo.leaves) out.put(mask);
@@ -231,7 +236,9 @@ VoxelSet decodeBreadthFirstSvo(std::span<const uint8_t> bytes, int depth) {
 // --- mask-pointer DAG --------------------------------------------------------
 
 std::vector<uint8_t> encodeMaskPointerDag(const DagView& dag) {
-  ByteWriter out;
+  uint64_t size = 4 * (2 + dag.interior.size()) + 8 * dag.leaves.size();
+  for (auto words : dag.interior) size += 4 * words.size();
+  ByteWriter out(size);
   if (dag.interior.empty() || dag.interior[0].empty()) return out.bytes;
   for (auto words : dag.interior)
     if (words.size() > UINT32_MAX) throw Error(ErrorKind::Usage, "mask-pointer DAG level exceeds 2^32 words");

@@ -43,6 +43,24 @@ TEST(Reduce, DecodesToTheSameVoxels) {
   }
 }
 
+TEST(Reduce, ExpandsBackIntoTheTreeItWasReducedFrom) {
+  // svoOfDag gives, node for node, the tree buildSvo makes from the
+  // decoded voxels, without decoding them.
+  for (uint64_t seed = 1; seed <= 12; ++seed)
+    for (const int depth : {3, 4, 6, 8}) {
+      const VoxelSet set = testing::randomSurfaceVoxels(depth, seed);
+      const Svo svo = buildSvo(set);
+      const Svo expanded = svoOfDag(reduceToDag(svo).view());
+      EXPECT_EQ(expanded.depth, svo.depth);
+      EXPECT_EQ(expanded.interior, svo.interior) << seed << " " << depth;
+      EXPECT_EQ(expanded.leaves, svo.leaves) << seed << " " << depth;
+    }
+  const Svo none = svoOfDag(reduceToDag(buildSvo(VoxelSet{6, {}})).view());
+  EXPECT_EQ(none.interior.size(), 4u);
+  for (const auto& level : none.interior) EXPECT_TRUE(level.empty());
+  EXPECT_TRUE(none.leaves.empty());
+}
+
 TEST(Reduce, IsMinimalAgainstABruteForceOracle) {
   for (uint64_t seed = 1; seed <= 4; ++seed) {
     const VoxelSet set = testing::randomSurfaceVoxels(6, seed, 2, 20);

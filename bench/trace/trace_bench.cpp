@@ -2,8 +2,10 @@
 // intersector (same voxels) and Embree (the original triangles), with the
 // same camera in the same run; and what each effect costs per frame.
 //   trace_bench SCAN... --depths 12,14,16 --cache DIR [--size 1024] [--threads 2]
-//               [--svo-max-depth 14] [--pictures DIR]
+//               [--svo-max-depth 16] [--pictures DIR]
 // Prints Markdown tables (bench/trace/run.sh puts them in docs/tracing.md).
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -32,7 +34,7 @@ struct Options {
   std::string pictures;
   int size = 1024;
   int threads = 2;
-  int svoMaxDepth = 14;
+  int svoMaxDepth = 16;  // and each encoding only where it fits in memory
   // OpenVDB needs the voxels decoded: at 65536³ the bunny has 14.7 G voxels,
   // some 12 GB as bricks and far more as an OpenVDB tree, past this machine.
   int vdbMaxDepth = 14;
@@ -192,7 +194,7 @@ int run(const Options& o) {
       row("DAG (.svdag)", dagTracer->bytes(), dagRates);
       // The same DAG copied into the tracing layout (DagLayout::Tracing).
       const auto copyStart = std::chrono::steady_clock::now();
-      const auto copiedTracer = makeDagTracer(dag, DagLayout::Tracing);
+      std::unique_ptr<Tracer> copiedTracer = makeDagTracer(dag, DagLayout::Tracing);
       const double copySeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - copyStart).count();
       const RayRates copiedRates = measure(*copiedTracer, transform, o);
       row("DAG, tracing layout (copied in " + std::to_string(int(copySeconds * 1000)) + " ms)", copiedTracer->bytes(), copiedRates);
@@ -226,17 +228,6 @@ int run(const Options& o) {
           }
         }
         effectRows += "| " + grid + " |" + cells + "\n";
-      }
-      // The seed's SVO encodings, from the same voxels.
-      if (depth <= o.svoMaxDepth) {
-        const Svo svo = buildSvo(decodeDag(dag));
-        for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
-          std::vector<uint8_t> bytes = e == Encoding::PointerSvo       ? encodePointerSvo(svo)
-                                       : e == Encoding::MaskPointerSvo ? encodeMaskPointerSvo(svo)
-                                                                       : encodeBreadthFirstSvo(svo);
-          const auto tracer = makeEncodedTracer(e, bytes, depth);
-          row(encodingName(e), tracer->bytes(), measure(*tracer, transform, o));
-        }
       }
       // The peers, primary rays from the same camera.
       const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
@@ -276,6 +267,36 @@ int run(const Options& o) {
                     dagRate, inPlaceRate, copiedRates.primary, vdbCells.c_str(), embreeRate, dagRate / embreeRate, copiedRates.shadow, embreeShadowRate,
                     static_cast<unsigned long long>(dagOnly.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
       peerRows += text;
+      // The seed's SVO encodings, from the same voxels, last, with the
+      // tracing layout's copy let go: the tree expanded from the DAG (no
+      // voxels decoded), then each encoding of it that fits beside the tree
+      // and the mapped .svdag in memory (sizes from the node counts).
+      copiedTracer.reset();
+      if (depth <= o.svoMaxDepth) {
+        const TreeCounts counts = countTree(dag);
+        double interior = 0;
+        for (size_t l = 0; l + 1 < counts.svoNodesPerLevel.size(); ++l) interior += double(counts.svoNodesPerLevel[l]);
+        const double leaves = double(counts.svoNodesPerLevel.back());
+        const double treeBytes = 8 * interior + 8 * leaves;  // SvoNode and brick
+        const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+        auto encodedBytes = [&](Encoding e) {
+          return e == Encoding::PointerSvo ? 32 * interior + 8 * leaves : e == Encoding::MaskPointerSvo ? 5 * interior + 8 * leaves : interior + 8 * leaves;
+        };
+        auto fits = [&](Encoding e) { return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.75 * memory; };
+        const Svo svo = fits(Encoding::BreadthFirstSvo) ? svoOfDag(dag) : Svo{};  // the smallest: if it does not fit, none does
+        for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
+          if (!fits(e)) {
+            speedRows += "| " + grid + " | " + encodingName(e) + " | " + mega(encodedBytes(e)) + " (and " + mega(treeBytes) +
+                         " for the tree it is encoded from: past this machine's memory) | - | - | - |\n";
+            continue;
+          }
+          std::vector<uint8_t> bytes = e == Encoding::PointerSvo       ? encodePointerSvo(svo)
+                                       : e == Encoding::MaskPointerSvo ? encodeMaskPointerSvo(svo)
+                                                                       : encodeBreadthFirstSvo(svo);
+          const auto tracer = makeEncodedTracer(e, bytes, depth);
+          row(encodingName(e), tracer->bytes(), measure(*tracer, transform, o));
+        }
+      }
       std::fprintf(stderr, "%s%s", speedRows.c_str(), text);  // so far, in case a later size does not fit
     }
   }
