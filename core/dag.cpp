@@ -98,7 +98,16 @@ Svo svoOfDag(const DagView& dag) {
     const bool last = l + 1 == dag.interior.size();
     std::vector<SvoNode>& nodes = svo.interior[l];
     nodes.reserve(level.size());
+    // The next level's size first: every vector is allocated once, at its
+    // size (at 65536³ the leaves alone take gigabytes; a vector that grows
+    // holds its old buffer beside the new one).
+    uint64_t children = 0;
+    for (const uint32_t ref : level) children += uint64_t(std::popcount(childMaskOf(words[ref])));
     next.clear();
+    if (last)
+      svo.leaves.reserve(size_t(children));
+    else
+      next.reserve(size_t(children));
     for (const uint32_t ref : level) {
       const uint32_t mask = childMaskOf(words[ref]);
       const uint64_t first = last ? svo.leaves.size() : next.size();
@@ -112,6 +121,7 @@ Svo svoOfDag(const DagView& dag) {
       }
     }
     level.swap(next);
+    next = std::vector<uint32_t>();  // the level before: let go before the next is allocated
   }
   return svo;
 }

@@ -114,7 +114,7 @@ std::vector<uint8_t> encodePointerSvo(const Svo& svo) {
     }
   }
   for (uint64_t mask : svo.leaves) out.put(mask);
-  return out.bytes;
+  return std::move(out.bytes);  // a member: returned by copy unless moved
 }
 
 VoxelSet decodePointerSvo(std::span<const uint8_t> bytes, int depth) {
@@ -147,7 +147,7 @@ std::vector<uint8_t> encodeMaskPointerSvo(const Svo& svo) {
     levelStart = childStart;
   }
   for (uint64_t mask : svo.leaves) out.put(mask);
-  return out.bytes;
+  return std::move(out.bytes);  // a member: returned by copy unless moved
 }
 
 VoxelSet decodeMaskPointerSvo(std::span<const uint8_t> bytes, int depth) {
@@ -198,7 +198,7 @@ std::vector<uint8_t> encodeBreadthFirstSvo(const Svo& svo) {
   for (const auto& level : svo.interior)
     for (const SvoNode& node : level) out.put(node.childMask);
   for (uint64_t mask : svo.leaves) out.put(mask);
-  return out.bytes;
+  return std::move(out.bytes);  // a member: returned by copy unless moved
 }
 
 VoxelSet decodeBreadthFirstSvo(std::span<const uint8_t> bytes, int depth) {
@@ -249,7 +249,7 @@ std::vector<uint8_t> encodeMaskPointerDag(const DagView& dag) {
   for (auto words : dag.interior)
     for (uint32_t w : words) out.put(w);
   for (uint64_t mask : dag.leaves) out.put(mask);
-  return out.bytes;
+  return std::move(out.bytes);  // a member: returned by copy unless moved
 }
 
 VoxelSet decodeMaskPointerDag(std::span<const uint8_t> bytes, int depth) {

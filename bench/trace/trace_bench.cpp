@@ -270,7 +270,7 @@ int run(const Options& o) {
       // The seed's SVO encodings, from the same voxels, last, with the
       // tracing layout's copy let go: the tree expanded from the DAG (no
       // voxels decoded), then each encoding of it that fits beside the tree
-      // and the mapped .svdag in memory (sizes from the node counts).
+      // and the mapped .svdag in 70% of the memory (sizes from the node counts).
       copiedTracer.reset();
       if (depth <= o.svoMaxDepth) {
         const TreeCounts counts = countTree(dag);
@@ -282,7 +282,7 @@ int run(const Options& o) {
         auto encodedBytes = [&](Encoding e) {
           return e == Encoding::PointerSvo ? 32 * interior + 8 * leaves : e == Encoding::MaskPointerSvo ? 5 * interior + 8 * leaves : interior + 8 * leaves;
         };
-        auto fits = [&](Encoding e) { return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.75 * memory; };
+        auto fits = [&](Encoding e) { return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.7 * memory; };
         const Svo svo = fits(Encoding::BreadthFirstSvo) ? svoOfDag(dag) : Svo{};  // the smallest: if it does not fit, none does
         for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
           if (!fits(e)) {
