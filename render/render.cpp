@@ -179,6 +179,8 @@ Box framingBox(const Tracer& tracer) {
   return {{double(b.lo[0]), double(b.lo[1]), double(b.lo[2])}, {double(b.hi[0]), double(b.hi[1]), double(b.hi[2])}};
 }
 
+// (directionsInLanes below computes the same, operation for operation: a
+// change here is a change there.)
 Vec3 CameraRays::directionAt(double x, double y) const {
   const double u = (2 * x / width - 1) * tanHalfFov * aspect;
   const double v = (1 - 2 * y / height) * tanHalfFov;

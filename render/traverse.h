@@ -113,6 +113,9 @@ class RayWalk {
   // same state (every node on the path is present, and the start is on
   // one side of each of their mid-planes, whatever the rounding), only
   // after one step per level. Its hit is the same; its steps are fewer.
+  // (WideWalk::prepare, render/traverse_wide.h, sets rays up for the vector
+  // lanes with the same arithmetic, operation for operation: a change here
+  // is a change there.)
   bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
              double coneSlope, double tMin, const SharedStart* shared = nullptr, bool slabs = true) {
     result_ = RayHit{};
@@ -540,21 +543,6 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays
   }
 }
 
-// A lower bound on the distance from `o` to every set voxel in the pyramid
-// with apex `o` spanned by the four directions `corner` (in order around
-// it): the least distance to a non-empty cube of `cellSize` voxels (a power
-// of two) that meets the pyramid, or infinity when none does. The walk goes
-// down only through non-empty nodes that meet the pyramid and are nearer
-// than the best cube so far, nearest first.
-//
-// Rigour: a cube is dropped only when all of it lies outside one of the
-// pyramid's side planes by more than a margin far above the rounding of the
-// plane test, and the distance is rounded down (relative 1e-7 and 1e-3
-// voxel); the caller widens the pyramid by half a pixel, far more than the
-// rounding of its rays' directions. Should a ray's computed plane times
-// still put a voxel before the bound (a ray grazing the nearest cube's edge
-// at a pathological angle), traverse() sees it hit at its very start and
-// traces that ray again from 0.
 // beamStart's pyramid: its apex, and for each side plane i the offsets of
 // the farthest corner of a child (octant) from its parent's corner along
 // the plane's normal, per unit of the child's width, and the margin.
@@ -618,6 +606,24 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
   return uint32_t(~(_mm256_movemask_pd(out[0]) | _mm256_movemask_pd(out[1]) << 4)) & 0xff;
 }
 
+
+// A lower bound on the distance from `o` to every set voxel in the pyramid
+// with apex `o` spanned by the four directions `corner` (in order around
+// it): the least distance to a non-empty cube of `cellSize` voxels (a power
+// of two) that meets the pyramid, or infinity when none does. The walk goes
+// down only through non-empty nodes that meet the pyramid and are nearer
+// than the best cube so far, nearest first. With `lanes` (the processor has
+// AVX2) a node's eight children are tested in vector lanes, to the same
+// bits.
+//
+// Rigour: a cube is dropped only when all of it lies outside one of the
+// pyramid's side planes by more than a margin far above the rounding of the
+// plane test, and the distance is rounded down (relative 1e-7 and 1e-3
+// voxel); the caller widens the pyramid by half a pixel, far more than the
+// rounding of its rays' directions. Should a ray's computed plane times
+// still put a voxel before the bound (a ray grazing the nearest cube's edge
+// at a pathological angle), traverse() sees it hit at its very start and
+// traces that ray again from 0.
 template <class Tree>
 double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
                  const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize, bool lanes = false) {
