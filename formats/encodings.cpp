@@ -95,6 +95,24 @@ void decodePointerNode(const ByteReader& in, uint64_t wordOffset, int level, int
 
 }  // namespace
 
+uint64_t svoEncodingBytes(Encoding e, uint64_t interiorNodes, uint64_t leaves) {
+  switch (e) {
+    case Encoding::PointerSvo: return 32 * interiorNodes + 8 * leaves;         // 8 u32 words a node, a u64 a leaf
+    case Encoding::MaskPointerSvo: return 4 + 5 * interiorNodes + 8 * leaves;  // the count, then mask and u32 index
+    case Encoding::BreadthFirstSvo: return interiorNodes + 8 * leaves;         // a mask a node
+    case Encoding::MaskPointerDag: break;
+  }
+  throw Error(ErrorKind::Usage, "svoEncodingBytes: " + encodingName(e) + " is not an SVO encoding");
+}
+
+namespace {
+uint64_t svoInteriorNodes(const Svo& svo) {
+  uint64_t nodes = 0;
+  for (const auto& level : svo.interior) nodes += level.size();
+  return nodes;
+}
+}  // namespace
+
 std::vector<uint8_t> encodePointerSvo(const Svo& svo) {
   if (isEmpty(svo)) return {};
   // Levels in order, so the word offset of every node is known up front.
@@ -104,7 +122,7 @@ std::vector<uint8_t> encodePointerSvo(const Svo& svo) {
     levelStart[l + 1] = levelStart[l] + words;
   }
   if (levelStart.back() > UINT32_MAX) throw Error(ErrorKind::Usage, "pointer SVO exceeds 2^32 words");
-  ByteWriter out(4 * levelStart.back());
+  ByteWriter out(svoEncodingBytes(Encoding::PointerSvo, svoInteriorNodes(svo), svo.leaves.size()));
   for (int l = 0; l + 1 < svo.levelCount(); ++l) {
     const uint64_t childWords = l + 2 < svo.levelCount() ? 8 : 2;
     for (const SvoNode& node : svo.interior[l]) {
@@ -131,10 +149,9 @@ VoxelSet decodePointerSvo(std::span<const uint8_t> bytes, int depth) {
 
 std::vector<uint8_t> encodeMaskPointerSvo(const Svo& svo) {
   if (isEmpty(svo)) return {};
-  uint64_t interiorNodes = 0;
-  for (const auto& level : svo.interior) interiorNodes += level.size();
+  const uint64_t interiorNodes = svoInteriorNodes(svo);
   if (interiorNodes + svo.leaves.size() > UINT32_MAX) throw Error(ErrorKind::Usage, "mask-pointer SVO exceeds 2^32 nodes");
-  ByteWriter out(4 + 5 * interiorNodes + 8 * svo.leaves.size());
+  ByteWriter out(svoEncodingBytes(Encoding::MaskPointerSvo, interiorNodes, svo.leaves.size()));
   out.put(static_cast<uint32_t>(interiorNodes));
   // Node indices run over all levels in order: interior nodes first, then leaves.
   uint64_t levelStart = 0;
@@ -192,9 +209,7 @@ VoxelSet decodeMaskPointerSvo(std::span<const uint8_t> bytes, int depth) {
 
 std::vector<uint8_t> encodeBreadthFirstSvo(const Svo& svo) {
   if (isEmpty(svo)) return {};
-  uint64_t interiorNodes = 0;
-  for (const auto& level : svo.interior) interiorNodes += level.size();
-  ByteWriter out(interiorNodes + 8 * svo.leaves.size());
+  ByteWriter out(svoEncodingBytes(Encoding::BreadthFirstSvo, svoInteriorNodes(svo), svo.leaves.size()));
   for (const auto& level : svo.interior)
     for (const SvoNode& node : level) out.put(node.childMask);
   for (uint64_t mask : svo.leaves) out.put(mask);

@@ -37,6 +37,11 @@ inline constexpr Encoding kAllEncodings[] = {Encoding::PointerSvo, Encoding::Mas
 std::string encodingName(Encoding e);  // "pointer SVO", ...
 std::string encodingKey(Encoding e);   // "pointer_svo", ... (JSON keys)
 
+// The bytes each SVO encoding takes for a tree of `interiorNodes` and
+// `leaves` (what the encoders below reserve, and what a caller can check
+// against memory before it builds the tree).
+uint64_t svoEncodingBytes(Encoding e, uint64_t interiorNodes, uint64_t leaves);
+
 std::vector<uint8_t> encodePointerSvo(const Svo& svo);
 std::vector<uint8_t> encodeMaskPointerSvo(const Svo& svo);
 std::vector<uint8_t> encodeBreadthFirstSvo(const Svo& svo);

@@ -41,6 +41,10 @@ TEST(Encodings, SizesFollowTheLayouts) {
   EXPECT_EQ(encodePointerSvo(svo).size(), 32 * interior + 8 * leaves);
   EXPECT_EQ(encodeMaskPointerSvo(svo).size(), 4 + 5 * interior + 8 * leaves);
   EXPECT_EQ(encodeBreadthFirstSvo(svo).size(), interior + 8 * leaves);
+  // What a caller can know before it builds the tree: the same sizes.
+  for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo})
+    EXPECT_EQ(svoEncodingBytes(e, interior, leaves), encodeWith(e, set).size()) << encodingName(e);
+  EXPECT_THROW(svoEncodingBytes(Encoding::MaskPointerDag, interior, leaves), Error);
   const Dag dag = reduceToDag(svo);
   uint64_t words = 0;
   for (const auto& level : dag.interior) words += level.size();

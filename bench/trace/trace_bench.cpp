@@ -279,9 +279,7 @@ int run(const Options& o) {
         const double leaves = double(counts.svoNodesPerLevel.back());
         const double treeBytes = 8 * interior + 8 * leaves;  // SvoNode and brick
         const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
-        auto encodedBytes = [&](Encoding e) {
-          return e == Encoding::PointerSvo ? 32 * interior + 8 * leaves : e == Encoding::MaskPointerSvo ? 5 * interior + 8 * leaves : interior + 8 * leaves;
-        };
+        auto encodedBytes = [&](Encoding e) { return double(svoEncodingBytes(e, uint64_t(interior), uint64_t(leaves))); };
         auto fits = [&](Encoding e) { return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.7 * memory; };
         const Svo svo = fits(Encoding::BreadthFirstSvo) ? svoOfDag(dag) : Svo{};  // the smallest: if it does not fit, none does
         for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
