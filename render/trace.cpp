@@ -360,7 +360,6 @@ class TreeTracer final : public Tracer {
     // (vector lanes) beats both on a beam's rays.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
     lanes_ = ways_ == 0 && __builtin_cpu_supports("avx2");
-    if constexpr (kWide) wide_ = lanes_;
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
     if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }
@@ -372,7 +371,7 @@ class TreeTracer final : public Tracer {
   void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const override {
     if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
     if constexpr (kWide)
-      if (wide_ && coneSlope == 0 && rays.size() > detail::WideWalk<Tree>::kRaysInFlight)
+      if (lanes_ && coneSlope == 0 && rays.size() > detail::WideWalk<Tree>::kRaysInFlight)
         return detail::WideWalk<Tree>::run(tree_, bounds_, rays, tMax, tMin, hits.data());
     switch (ways_) {
       case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
@@ -402,9 +401,9 @@ class TreeTracer final : public Tracer {
   VoxelBox bounds_;
   uint64_t bytes_;
   int ways_;  // rays traceMany walks at once
-  bool wide_ = false;
   // AVX2 where the processor has it and no interleave was asked for: beam
-  // starts test a node's eight children in vector lanes (the same bound).
+  // starts test a node's eight children in vector lanes (the same bound),
+  // and the tracing layout's exact rays are walked in them (kWide).
   bool lanes_ = false;
 };
 

@@ -191,7 +191,6 @@ class RayWalk {
       if constexpr (kSlabs) {
         origin_[a] = mo[a];
         speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
-        sign_[a] = flip_ >> a & 1 ? -1.0 : 1.0;
       }
     }
     if constexpr (kSlabs) slabMargin_ = slabMargin(largestMagnitude(o), gridSize_), reach_ = largestMagnitude(speed_);
@@ -371,7 +370,7 @@ class RayWalk {
     const std::array<double, 3> centre = {double(c0 + halfSize), double(c1 + halfSize), double(c2 + halfSize)};
     double along = 0, rate = 0;
     for (int a = 0; a < 3; ++a) {
-      const double n = slab.n[size_t(a)] * sign_[size_t(a)];
+      const double n = flip_ >> a & 1 ? -slab.n[size_t(a)] : slab.n[size_t(a)];
       along += n * (origin_[size_t(a)] - centre[size_t(a)]);
       rate += n * speed_[size_t(a)];
     }
@@ -412,9 +411,9 @@ class RayWalk {
   double t_ = 0, tMax_ = 0, coneSlope_ = 0;
   uint64_t maxSteps_ = 0;
   std::array<double, 3> base_{}, scale_{};
-  // For the slabs: the mirrored origin, |d| on the axes the ray moves along
-  // (else 0), and -1 on the axes it runs backwards along (else 1).
-  std::array<double, 3> origin_{}, speed_{}, sign_{};
+  // For the slabs: the mirrored origin, and |d| on the axes the ray moves
+  // along (else 0).
+  std::array<double, 3> origin_{}, speed_{};
   double slabMargin_ = 0, reach_ = 0;
   std::array<int64_t, 3> fixedCell_{}, c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
   Stack& stack_;

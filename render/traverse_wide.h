@@ -59,7 +59,10 @@ class WideWalk {
     alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
-    alignas(32) double speed[3][kLanes], sign[3][kLanes];  // for the slabs (whose mirrored origin is base)
+    // For the slabs (whose mirrored origin is base): |d|, and -1 on the axes
+    // the ray runs backwards along (flip's bits as a factor, once per ray
+    // rather than derived on every step).
+    alignas(32) double speed[3][kLanes], sign[3][kLanes];
     alignas(32) double slabMargin[kLanes], reach[kLanes];
   };
   // The stacks, lane k's node whose children are 2^s wide at s * kLanes + k;
