@@ -199,28 +199,28 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 }
 
 SvdagFile SvdagFile::open(const std::string& path) {
-  SvdagFile file;
-  file.path_ = path;
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  return openDescriptor(fd, path);
+}
+
+SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name) {
+  SvdagFile file;
+  file.path_ = name;
   struct stat st{};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": not a regular file");
-  }
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) throw Error(ErrorKind::Io, name + ": not a regular file");
   const size_t size = static_cast<size_t>(st.st_size);
   if (size > 0) {
     void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
-    if (map == MAP_FAILED) {
-      const int err = errno;
-      ::close(fd);
-      throw Error(ErrorKind::Io, path + ": cannot map: " + std::strerror(err));
-    }
+    if (map == MAP_FAILED) throw Error(ErrorKind::Io, name + ": cannot map: " + std::strerror(errno));
     file.mapping_ = map;
     file.mappedBytes_ = size;
   }
-  ::close(fd);
-  file.contents_ = parseSvdag(std::span<const uint8_t>(static_cast<const uint8_t*>(file.mapping_), size), path);
+  file.contents_ = parseSvdag(std::span<const uint8_t>(static_cast<const uint8_t*>(file.mapping_), size), name);
   return file;
 }
 

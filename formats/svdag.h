@@ -34,6 +34,10 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 class SvdagFile {
  public:
   static SvdagFile open(const std::string& path);
+  // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
+  // bytes validated are those of the inode the caller opened, whatever
+  // happens to its path; `name` names it in errors.
+  static SvdagFile openDescriptor(int fd, const std::string& name);
   SvdagFile(SvdagFile&&) noexcept;
   SvdagFile& operator=(SvdagFile&&) noexcept;
   ~SvdagFile();
