@@ -58,6 +58,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-builds", runner.maxRunning, "builds at once, the rest queue (default 1)");
   app.add_option("--build-threads", runner.threadsPerBuild, "--threads of each build (default: one per core)");
   app.add_option("--build-memory", runner.memoryPerBuild, "--memory of each build (default: the build's own)");
+  app.add_option("--build-time-limit", runner.timeLimitSeconds,
+                 "seconds one build may run before it is killed and its job fails (default " +
+                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildTimeLimitSeconds) + "; 0: no limit)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");

@@ -3,13 +3,15 @@
 #include <dirent.h>
 #include <fcntl.h>
 #include <unistd.h>
-#include <sys/stat.h>
 
 #include <algorithm>
-#include <cstdio>
+#include <cerrno>
+#include <cstring>
+#include <new>
 
 #include <nlohmann/json.hpp>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "formats/svdag.h"
@@ -21,20 +23,22 @@ namespace {
 
 constexpr const char* kExtension = ".svdag";
 
+int64_t nanoseconds(const struct timespec& t) { return int64_t(t.tv_sec) * 1000000000 + t.tv_nsec; }
 
-// Validates the open file `fd` (through /proc/self/fd, so the bytes checked
-// are the inode held, whatever happens to the path meanwhile).
-DagInfo describe(const std::string& id, const std::string& path, const struct stat& st, int fd) {
-  const SvdagFile file = SvdagFile::open("/proc/self/fd/" + std::to_string(fd));
+// Validates the open file `fd` (the bytes checked are the inode held,
+// whatever happens to the path meanwhile); errors call it `name`.
+DagInfo describe(const std::string& id, const std::string& name, const struct stat& st, int fd) {
+  crashPoint("catalog-describe");
+  const SvdagFile file = SvdagFile::openDescriptor(fd, name);
   const SvdagContents& c = file.contents();
   DagInfo info;
   info.id = id;
-  info.path = path;
+  info.name = name;
   info.bytes = c.fileBytes;
   info.depth = c.dag.depth;
   info.voxels = c.voxelCount;
-  info.mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
-  info.inode = uint64_t(st.st_ino);
+  info.mtimeNs = nanoseconds(st.st_mtim);
+  info.identity = FileIdentity::of(st);
   info.checksum = hex64(c.headerChecksum);
   nlohmann::json metadata = nlohmann::json::parse(c.metadataJson, nullptr, false);
   if (metadata.is_discarded()) metadata = nullptr;
@@ -74,97 +78,106 @@ DagInfo describe(const std::string& id, const std::string& path, const struct st
 
 }  // namespace
 
+FileIdentity FileIdentity::of(const struct stat& st) {
+  return {uint64_t(st.st_dev), uint64_t(st.st_ino), uint64_t(st.st_size), nanoseconds(st.st_mtim), nanoseconds(st.st_ctim)};
+}
+
 OpenFile::~OpenFile() {
   if (fd >= 0) ::close(fd);
 }
 
-Catalog::Catalog(std::string root) : root_(std::move(root)) {}
+Catalog::Catalog(std::string root) : root_(std::move(root)) {
+  rootFd_ = ::open(root_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (rootFd_ < 0) throw Error(ErrorKind::Io, root_ + ": cannot open the root: " + std::strerror(errno));
+}
+
+Catalog::~Catalog() { ::close(rootFd_); }
 
 std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) {
-  if (!isValidId(id)) {
-    if (error) *error = "not a valid id";
+  auto refuse = [&](const std::string& why) -> std::optional<DagInfo> {
+    if (error) *error = why;
     return std::nullopt;
-  }
-  const auto now = std::chrono::steady_clock::now();
-  {
-    std::lock_guard lock(mutex_);
-    if (auto it = cache_.find(id); it != cache_.end() && it->second.info && now - it->second.checked < kRecheck) return it->second.info;
-  }
-  const std::string path = root_ + "/" + id + kExtension;
+  };
+  if (!isValidId(id)) return refuse("not a valid id");
+  const std::string name = id + kExtension;
+  // Non-blocking: a FIFO put here must not hold the request; a symlink or a
+  // name that leads out of the root is not opened at all.
+  const int fd = openBeneath(rootFd_, name, O_RDONLY | O_NONBLOCK | O_NOCTTY);
   struct stat st;
-  // lstat: a symlink is not followed, so nothing outside the root is served.
-  if (::lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) {
+  if (fd < 0 || ::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    const bool outOfDescriptors = fd < 0 && (errno == EMFILE || errno == ENFILE);
+    if (fd >= 0) ::close(fd);
+    if (outOfDescriptors) return refuse("out of file descriptors");
     std::lock_guard lock(mutex_);
     cache_.erase(id);
-    if (error) *error = "no such DAG";
-    return std::nullopt;
+    return refuse("no such DAG");
   }
-  const int64_t mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
+  auto file = std::make_shared<const OpenFile>(fd);
+  const FileIdentity identity = FileIdentity::of(st);
   {
     // The same file as when it was validated: nothing to read again.
     std::lock_guard lock(mutex_);
-    if (auto it = cache_.find(id); it != cache_.end()) {
-      Cached& cached = it->second;
-      if (cached.inode == uint64_t(st.st_ino) && cached.bytes == uint64_t(st.st_size) && cached.mtimeNs == mtimeNs) {
-        cached.checked = now;
-        if (!cached.info && error) *error = cached.error;
-        return cached.info;
-      }
+    if (auto it = cache_.find(id); it != cache_.end() && it->second.identity == identity) {
+      if (!it->second.info) return refuse(it->second.error);
+      DagInfo info = *it->second.info;
+      info.file = std::move(file);
+      return info;
     }
   }
   // A new or changed file: validated in full without the lock (a large DAG
   // takes seconds, and requests for the others go on meanwhile). Two
   // requests may validate the same file at once; both find the same.
-  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
-  struct stat opened;
-  if (fd < 0 || ::fstat(fd, &opened) != 0) {
-    if (fd >= 0) ::close(fd);
-    std::lock_guard lock(mutex_);
-    cache_.erase(id);
-    if (error) *error = "no such DAG";
-    return std::nullopt;
-  }
-  auto file = std::make_shared<const OpenFile>(fd);
-  Cached fresh{uint64_t(opened.st_ino), uint64_t(opened.st_size),
-               int64_t(opened.st_mtim.tv_sec) * 1000000000 + opened.st_mtim.tv_nsec, now, std::nullopt, ""};
+  Cached fresh{identity, std::nullopt, ""};
   try {
-    fresh.info = describe(id, path, opened, fd);
-    fresh.info->file = std::move(file);
+    fresh.info = describe(id, name, st, fd);
   } catch (const Error& e) {
-    if (e.kind() != ErrorKind::Format) {
-      // Out of descriptors, a failed mapping: not the file's fault. Not
-      // remembered: the next request tries again.
-      if (error) *error = e.what();
-      return std::nullopt;
-    }
+    // Out of descriptors, a failed mapping: not the file's fault. Not
+    // remembered: the next request tries again.
+    if (e.kind() != ErrorKind::Format) return refuse(e.what());
     fresh.error = e.what();
+  } catch (const std::bad_alloc&) {
+    return refuse("out of memory while validating " + name);
+  } catch (const std::exception& e) {
+    // Whatever else describing this one file throws refuses this file only.
+    fresh.error = name + ": cannot describe it: " + e.what();
   }
   std::lock_guard lock(mutex_);
   Cached& cached = cache_[id] = std::move(fresh);
-  if (!cached.info && error) *error = cached.error;
-  return cached.info;
+  if (!cached.info) return refuse(cached.error);
+  DagInfo info = *cached.info;
+  info.file = std::move(file);
+  return info;
 }
 
 std::vector<DagInfo> Catalog::list() {
   std::vector<std::string> ids;
-  if (DIR* dir = ::opendir(root_.c_str())) {
+  // A descriptor of its own (not a dup: that would share the read position
+  // with listings on other threads); fdopendir takes it over.
+  const int listing = ::openat(rootFd_, ".", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (DIR* dir = listing >= 0 ? ::fdopendir(listing) : nullptr) {
     while (const dirent* entry = ::readdir(dir)) {
       const std::string name = entry->d_name;
       const size_t n = std::char_traits<char>::length(kExtension);
       if (name.size() > n && name.compare(name.size() - n, n, kExtension) == 0) ids.push_back(name.substr(0, name.size() - n));
     }
     ::closedir(dir);
+  } else if (listing >= 0) {
+    ::close(listing);
   }
   std::sort(ids.begin(), ids.end());
   {
-    // Files gone from the root: let go of their descriptors (and disk space).
+    // Files gone from the root: forget them.
     std::lock_guard lock(mutex_);
     for (auto it = cache_.begin(); it != cache_.end();)
       it = std::binary_search(ids.begin(), ids.end(), it->first) ? std::next(it) : cache_.erase(it);
   }
   std::vector<DagInfo> out;
-  for (const std::string& id : ids)
-    if (auto info = find(id, nullptr)) out.push_back(std::move(*info));
+  for (const std::string& id : ids) {
+    if (auto info = find(id, nullptr)) {
+      info->file.reset();  // a listing serves no file: not one descriptor per DAG at once
+      out.push_back(std::move(*info));
+    }
+  }
   return out;
 }
 

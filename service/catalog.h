@@ -1,16 +1,19 @@
 #pragma once
 // The DAGs under --root: every regular file ROOT/ID.svdag whose name is a
-// valid id (service/paths.h). Each file is validated in full (the .svdag
-// reader) the first time it is seen, and again whenever its inode, size or
-// mtime changes; a file that fails is not listed and not served. Outputs are
-// renamed into place whole, and temporaries start with '.', so a
-// half-written DAG is never visible here. Symlinks in the root are ignored.
+// valid id (service/paths.h). Outputs are renamed into place whole, and
+// temporaries start with '.', so a half-written DAG is never visible here.
 //
-// Each valid file is held open: requests read the very inode that was
-// validated, with no open() of their own. The path is looked at again at
-// most every kRecheck (a file renamed over the old one is picked up then;
-// until then the old, whole version is served with its own ETag).
-#include <chrono>
+// Every request opens the name once, beneath the root's descriptor and with
+// no symlink followed (openat2 RESOLVE_BENEATH | RESOLVE_NO_SYMLINKS), and
+// from then on uses only that descriptor: it is what is validated, served
+// and rendered, never the path again, so a symlink or another file swapped in
+// meanwhile is never read. The validation is cached per file identity (device,
+// inode, size, mtime, ctime): a file read in full once is not read again until
+// it changes, and a changed or replaced file is validated before it is served.
+// A file that fails, or that the catalogue cannot describe, is left out of
+// the listing and answered with its error for its own id only.
+#include <sys/stat.h>
+
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -30,42 +33,53 @@ struct OpenFile {
   OpenFile& operator=(const OpenFile&) = delete;
 };
 
+// What makes a validation still good for a descriptor's file.
+struct FileIdentity {
+  uint64_t device = 0, inode = 0, bytes = 0;
+  int64_t mtimeNs = 0, ctimeNs = 0;
+  static FileIdentity of(const struct stat& st);
+  bool operator==(const FileIdentity&) const = default;
+};
+
 struct DagInfo {
   std::string id;
-  std::string path;
+  std::string name;  // the file's name under the root (ID.svdag): what errors call it
   uint64_t bytes = 0;
   int depth = 0;
   uint64_t voxels = 0;
   int64_t mtimeNs = 0;
-  uint64_t inode = 0;
+  FileIdentity identity;
   std::string checksum;  // the header checksum (covers every section), 16 hex digits: the ETag
   std::string sourceJson;  // the "sources" of the file's metadata, as JSON ("null" if none)
   std::string metaJson;    // header, level table with byte offsets, metadata: GET /v1/dags/{id}/meta
-  std::shared_ptr<const OpenFile> file;  // the validated file, open
+  std::shared_ptr<const OpenFile> file;  // this request's descriptor of the validated file
 };
 
 class Catalog {
  public:
-  static constexpr std::chrono::milliseconds kRecheck{200};
-
+  // Opens the root (throws svodag::Error when it cannot).
   explicit Catalog(std::string root);
+  ~Catalog();
+  Catalog(const Catalog&) = delete;
+  Catalog& operator=(const Catalog&) = delete;
 
+  // The valid DAGs; one that cannot be described is left out, never fails the list.
   std::vector<DagInfo> list();
-  // nullopt: no such valid DAG (an invalid one is reported through `error`).
+  // nullopt: no such valid DAG (an invalid one is reported through `error`;
+  // "no such DAG" when there is none). Never throws for a file's sake.
   // Takes the lock only around the cache, never while a file is validated.
   std::optional<DagInfo> find(const std::string& id, std::string* error = nullptr);
   const std::string& root() const { return root_; }
 
  private:
   struct Cached {
-    uint64_t inode = 0, bytes = 0;
-    int64_t mtimeNs = 0;
-    std::chrono::steady_clock::time_point checked;
-    std::optional<DagInfo> info;
+    FileIdentity identity;
+    std::optional<DagInfo> info;  // without `file`: each request brings its own
     std::string error;
   };
 
   std::string root_;
+  int rootFd_ = -1;
   std::mutex mutex_;
   std::map<std::string, Cached> cache_;
 };

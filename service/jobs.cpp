@@ -1,7 +1,9 @@
 #include "service/jobs.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -10,10 +12,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "service/paths.h"
 
 namespace svodag::service {
 
@@ -27,6 +31,13 @@ JobState parseState(const std::string& s) {
   if (s == "done") return JobState::Done;
   if (s == "failed") return JobState::Failed;
   return JobState::Cancelled;
+}
+
+// SIGTERM, and SIGCONT so that a stopped build (an operator's SIGSTOP, a
+// test holding it) gets it too and exits.
+void terminate(pid_t pid) {
+  ::kill(pid, SIGTERM);
+  ::kill(pid, SIGCONT);
 }
 
 // A fresh id: 16 hex digits from the kernel's random source.
@@ -100,6 +111,38 @@ BuildRequest parseRequest(const std::string& text) {
   return r;
 }
 
+// The lock that makes a root one server's: two would run the same queued
+// jobs into the same work directories and database rows. Held by the open
+// descriptor (not inherited by the builds: O_CLOEXEC) until the process ends.
+int lockRoot(const std::string& root, const std::string& dir) {
+  const std::string path = dir + "/lock";
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_CLOEXEC, 0644);
+  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open the lock: " + std::strerror(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    char pid[32] = {};
+    const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
+    ::close(fd);
+    if (err != EWOULDBLOCK) throw Error(ErrorKind::Io, path + ": cannot lock: " + std::strerror(err));
+    const std::string holder = n > 0 ? std::string(pid, size_t(n)) : std::string("?");
+    throw Error(ErrorKind::Usage, root + ": another svodag-serve (pid " + holder.substr(0, holder.find('\n')) +
+                                      ") is serving this root; stop it first, or give another --root");
+  }
+  const std::string self = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, self.data(), self.size(), 0) != ssize_t(self.size())) {
+    // The pid is only for the message above; the lock holds without it.
+  }
+  return fd;
+}
+
+// An error of a build as a client may see it: the input named as the client
+// named it, the server's files relative to the root.
+std::string errorForClients(const std::string& text, const std::string& root, const BuildRequest& r) {
+  std::string out = text;
+  for (size_t at; !r.inputPath.empty() && (at = out.find(r.inputPath)) != std::string::npos;) out.replace(at, r.inputPath.size(), r.inputName);
+  return relativeTo(out, root);
+}
+
 }  // namespace
 
 std::string jobStateName(JobState s) {
@@ -116,6 +159,7 @@ std::string jobStateName(JobState s) {
 JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   const std::string dir = config_.root + "/.svodag-serve";
   std::filesystem::create_directories(dir);
+  rootLock_ = lockRoot(config_.root, dir);  // before anything in the root is touched
   std::filesystem::create_directories(config_.root + "/.work");
   std::filesystem::create_directories(config_.root + "/.uploads");
   const std::string path = dir + "/jobs.db";
@@ -144,6 +188,14 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
       std::filesystem::remove(entry.path(), ignored);
     }
   }
+  // Work directories no waiting job will resume: of jobs that ended while a
+  // server died before it removed them, or of no job at all.
+  for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.work")) {
+    if (std::find(queue_.begin(), queue_.end(), entry.path().filename().string()) == queue_.end()) {
+      std::error_code ignored;
+      std::filesystem::remove_all(entry.path(), ignored);
+    }
+  }
   durations_.bounds = {1, 10, 60, 600, 3600, 36000};
   durations_.counts.assign(durations_.bounds.size() + 1, 0);
 }
@@ -166,6 +218,7 @@ void JobRunner::stop() {
 JobRunner::~JobRunner() {
   stop();
   sqlite3_close(db_);
+  ::close(rootLock_);
 }
 
 void JobRunner::start() {
@@ -221,7 +274,7 @@ bool JobRunner::cancel(const std::string& id) {
   } else if (job->state == JobState::Running || taken) {
     Live& live = live_[id];
     live.cancelRequested = true;
-    if (live.pid > 0) ::kill(live.pid, SIGTERM);
+    if (live.pid > 0) terminate(live.pid);
   }
   return true;
 }
@@ -252,11 +305,21 @@ void JobRunner::work() {
       run(id);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "svodag-serve: job %s: %s\n", id.c_str(), e.what());
-      setState(id, JobState::Failed, e.what());
+      std::error_code ignored;
+      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+      setState(id, JobState::Failed, relativeTo(e.what(), config_.root));
     }
     std::lock_guard lock(mutex_);
     live_.erase(id);
   }
+}
+
+void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
+  // Nothing resumes an ended job: its work directory and upload go.
+  std::error_code ignored;
+  std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+  if (request.uploaded) std::filesystem::remove(request.inputPath, ignored);
+  setState(id, state, errorForClients(error, config_.root, request));
 }
 
 void JobRunner::run(const std::string& id) {
@@ -267,12 +330,7 @@ void JobRunner::run(const std::string& id) {
     std::lock_guard lock(mutex_);
     cancelledEarly = live_[id].cancelRequested;
   }
-  if (cancelledEarly) {  // cancelled between the queue and here
-    std::error_code ignored;
-    if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
-    setState(id, JobState::Cancelled, "");
-    return;
-  }
+  if (cancelledEarly) return finish(id, job->request, JobState::Cancelled, "");  // between the queue and here
   const std::string output = config_.root + "/" + id + ".svdag";
   const double started = now();
   // A build that finished while the previous server died before it could
@@ -294,23 +352,11 @@ void JobRunner::run(const std::string& id) {
       if (stopping_) return;  // killed with the server: it stays "running" and resumes
     }
     // A build that finished before the cancel reached it is done.
-    if (cancelled && exitCode != 0) {
-      std::error_code ignored;
-      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
-      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
-      setState(id, JobState::Cancelled, "");
-      return;
-    }
-    if (exitCode != 0) {
-      std::error_code ignored;
-      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);  // nothing will resume it
-      if (job->request.uploaded) std::filesystem::remove(job->request.inputPath, ignored);
-      setState(id, JobState::Failed, error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
-      return;
-    }
+    if (cancelled && exitCode != 0) return finish(id, job->request, JobState::Cancelled, "");
+    if (exitCode != 0)
+      return finish(id, job->request, JobState::Failed, error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
   }
-  if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
-  setState(id, JobState::Done, "");
+  finish(id, job->request, JobState::Done, "");
   std::lock_guard lock(mutex_);
   const double seconds = now() - started;
   for (size_t b = 0; b < durations_.bounds.size(); ++b)
@@ -365,13 +411,31 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   {
     std::lock_guard lock(mutex_);
     live_[id].pid = pid;
-    if (live_[id].cancelRequested || stopping_) ::kill(pid, stopping_ ? SIGKILL : SIGTERM);
+    if (stopping_) ::kill(pid, SIGKILL);
+    else if (live_[id].cancelRequested) terminate(pid);
   }
   // The progress lines (JSON) update the job; any other line is kept as
   // the error text.
   std::string buffer, lastError;
   char chunk[4096];
+  // Past the time limit the build is killed; its pipe then ends.
+  using Clock = std::chrono::steady_clock;
+  const bool limited = config_.timeLimitSeconds > 0;
+  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(limited ? config_.timeLimitSeconds : 0);
+  bool timedOut = false;
   for (;;) {
+    if (limited && !timedOut) {
+      const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now()).count();
+      pollfd ready{pipeFds[0], POLLIN, 0};
+      const int polled = left > 0 ? ::poll(&ready, 1, int(std::min<int64_t>(left, 60000))) : 0;
+      if (polled < 0 && errno == EINTR) continue;
+      if (polled == 0) {
+        if (Clock::now() < deadline) continue;
+        timedOut = true;
+        ::kill(pid, SIGKILL);
+        continue;
+      }
+    }
     const ssize_t n = ::read(pipeFds[0], chunk, sizeof chunk);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;
@@ -401,6 +465,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   cancelled = live_[id].cancelRequested;
   exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   error = lastError.rfind("svodag: ", 0) == 0 ? lastError.substr(8) : lastError;
+  if (timedOut) error = "the build exceeded the time limit of " + std::to_string(config_.timeLimitSeconds) + " s";
 }
 
 std::map<std::string, uint64_t> JobRunner::countsByState() {

@@ -8,7 +8,11 @@
 //     finds the job "running" when it starts again, queues it first, and the
 //     build resumes from its work directory: the same bytes as a build never
 //     interrupted (the out-of-core build's resume, pipeline/workdir.h).
-// A job's DAG is ROOT/ID.svdag, written atomically by the build.
+// A job's DAG is ROOT/ID.svdag, written atomically by the build. The work
+// directory lives only while the job can resume: it is removed when the job
+// ends (done, failed or cancelled), and a server that starts removes those no
+// waiting job owns. One server per root: the runner holds an exclusive lock
+// on ROOT/.svodag-serve/lock for its life, and a second one is refused.
 #include <sqlite3.h>
 
 #include <atomic>
@@ -52,11 +56,18 @@ struct RunnerConfig {
   int maxRunning = 1;        // builds at once; the rest queue
   int threadsPerBuild = 0;   // --threads of each build (0: its default)
   std::string memoryPerBuild;  // --memory of each build ("" : its default)
+  // Wall seconds one run of a build may take before it is killed and its job
+  // fails (0: no limit). A build held up (stopped, swapping) counts too.
+  int timeLimitSeconds = kDefaultBuildTimeLimitSeconds;
+  static constexpr int kDefaultBuildTimeLimitSeconds = 6 * 3600;  // the bunny at depth 17: 16 min (docs/scaling.md)
 };
 
 class JobRunner {
  public:
-  explicit JobRunner(RunnerConfig config);  // opens (or creates) the database; jobs left running are queued again
+  // Locks the root (throws svodag::Error(Usage) naming the other server when
+  // one holds it), opens (or creates) the database; jobs left running are
+  // queued again.
+  explicit JobRunner(RunnerConfig config);
   ~JobRunner();                             // stops the workers and kills running builds (they resume next time)
 
   void start();
@@ -88,9 +99,13 @@ class JobRunner {
   void run(const std::string& id);
   void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode, bool& cancelled);
   void setState(const std::string& id, JobState state, const std::string& error);
+  // The end of a job: its work directory and upload removed, its state and
+  // error (as a client may see it) recorded.
+  void finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error);
   std::optional<JobStatus> loadLocked(const std::string& id);
 
   RunnerConfig config_;
+  int rootLock_ = -1;  // ROOT/.svodag-serve/lock, flock'ed for the runner's life
   std::mutex mutex_;  // the database, the queue and `live_`
   std::condition_variable wake_;
   sqlite3* db_ = nullptr;

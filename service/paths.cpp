@@ -1,6 +1,13 @@
 #include "service/paths.h"
 
+#include <fcntl.h>
+#include <linux/openat2.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cerrno>
 
 #include <climits>
 #include <cstdlib>
@@ -12,6 +19,39 @@ bool isValidId(std::string_view id) {
   for (char c : id)
     if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' || c == '.')) return false;
   return true;
+}
+
+int openBeneath(int dirFd, const std::string& name, int flags) {
+  if (name.empty() || name.find('/') != std::string::npos) return errno = EINVAL, -1;
+  open_how how{};
+  how.flags = uint64_t(flags | O_NOFOLLOW | O_CLOEXEC);
+  how.resolve = RESOLVE_BENEATH | RESOLVE_NO_SYMLINKS | RESOLVE_NO_MAGICLINKS;
+  const long fd = ::syscall(SYS_openat2, dirFd, name.c_str(), &how, sizeof how);
+  if (fd >= 0 || (errno != ENOSYS && errno != EPERM)) return int(fd);
+  // No openat2 (or a seccomp filter refusing it): one component with
+  // O_NOFOLLOW is just as safe.
+  return ::openat(dirFd, name.c_str(), flags | O_NOFOLLOW | O_CLOEXEC);
+}
+
+std::string relativeTo(std::string text, const std::string& folder) {
+  std::string bare = folder;
+  while (bare.size() > 1 && bare.back() == '/') bare.pop_back();
+  if (bare.size() <= 1) return text;  // "" or "/": nothing to take out
+  auto nameCharacter = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-'; };
+  std::string out;
+  for (size_t at = 0;;) {
+    const size_t hit = text.find(bare, at);
+    if (hit == std::string::npos) return out + text.substr(at);
+    const size_t end = hit + bare.size();
+    out += text.substr(at, hit - at);
+    if (end < text.size() && text[end] == '/') {
+      at = end + 1;  // FOLDER/NAME: NAME
+    } else if (end == text.size() || !nameCharacter(text[end])) {
+      out += '.', at = end;  // the folder itself
+    } else {
+      out += bare, at = end;  // FOLDERx: another name that starts alike
+    }
+  }
 }
 
 namespace {
@@ -41,7 +81,7 @@ ResolvedPath resolveUnder(const std::string& root, std::string_view relative) {
     start = slash + 1;
   }
   const auto realRoot = realPath(root);
-  if (!realRoot) return out.error = "the root " + root + " does not exist", out;
+  if (!realRoot) return out.error = "the folder it is relative to is gone", out;
   const auto real = realPath(*realRoot + "/" + std::string(relative));
   if (!real) return out.notFound = true, out.error = "no such file", out;
   // Inside the root, after every symlink is followed.

@@ -9,6 +9,12 @@
 
 namespace svodag::service {
 
+// Opens `name` (one component) in the directory `dirFd` with `flags`, never
+// following a symlink and never leaving the directory: openat2 with
+// RESOLVE_BENEATH | RESOLVE_NO_SYMLINKS, or openat with O_NOFOLLOW on
+// kernels without openat2. O_CLOEXEC is added. -1 with errno on failure.
+int openBeneath(int dirFd, const std::string& name, int flags);
+
 // An id is 1..128 of [A-Za-z0-9_.-], not starting with '.', so it can name
 // a file in one directory and never a hidden or temporary one.
 bool isValidId(std::string_view id);
@@ -24,5 +30,10 @@ struct ResolvedPath {
 // characters; then resolved (realpath) and required to be a regular file
 // whose real path lies inside the root's real path.
 ResolvedPath resolveUnder(const std::string& root, std::string_view relative);
+
+// `text` with `folder` and the slash after it taken out wherever they occur,
+// so a message shown to a client names files relative to the folder it knows
+// (the root, the inputs), never the server's own absolute paths.
+std::string relativeTo(std::string text, const std::string& folder);
 
 }  // namespace svodag::service

@@ -240,7 +240,9 @@ struct Server::State {
   }
 
   MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message, Headers headers = {}) {
-    return sendJson(c, req, status, Json{{"error", message}, {"status", status}}, headers);
+    // Clients see files named under the root and the inputs, as they name them.
+    const std::string shown = relativeTo(relativeTo(message, config.root), config.inputs);
+    return sendJson(c, req, status, Json{{"error", shown}, {"status", status}}, headers);
   }
 
   // --- routes ------------------------------------------------------------------
@@ -540,7 +542,9 @@ struct Server::State {
       if (!std::filesystem::exists(path)) {
         try {
           std::filesystem::create_directories(dir);
-          const SvdagFile file = SvdagFile::open(dag.path);
+          // The descriptor the catalogue opened for this request, validated
+          // again as it is read: never the path, which may lead elsewhere by now.
+          const SvdagFile file = SvdagFile::openDescriptor(dag.file->fd, dag.name);
           const auto tracer = makeDagTracer(file.contents().dag);
           Scene scene;
           scene.width = width, scene.height = height;
@@ -548,12 +552,12 @@ struct Server::State {
           scene.threads = 1;
           writeImage(render(*tracer, file.contents().transform, scene), path);
           prunePreviews(dir, path);
-        } catch (const Error& e) {
+        } catch (const std::exception& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
         }
       }
     }
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     struct stat st;
     if (fd < 0 && errno == ENOENT)  // pruned since it was looked for
       return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the preview was just evicted; try again", {{"Retry-After", "1"}});
