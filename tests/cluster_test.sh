@@ -58,14 +58,16 @@ done
 # While a shard runs: the same shard again, and a merge, are refused.
 rm -rf w
 "$svodag" plan scan.ply --work w --depth 12 --tile-depth 8 >/dev/null 2>&1
-"$svodag" tile --work w --shard 0/1 --threads 1 2>/dev/null &
+# The shard is held at its first built tile (not assumed to be still running).
+SVODAG_CRASH_AT=tile-built:1:stop "$svodag" tile --work w --shard 0/1 --threads 1 2>/dev/null &
 a=$!
-for _ in $(seq 100); do [ -e w/journal.shard-0-of-1.lock ] && break; sleep 0.05; done
-sleep 0.1
+for _ in $(seq 600); do [[ "$(ps -o stat= -p $a)" == T* ]] && break; sleep 0.1; done
+[[ "$(ps -o stat= -p $a)" == T* ]] || fail "the shard never stopped at its first tile"
 set +e
 "$svodag" tile --work w --shard 0/1 2>err; same=$?
 "$svodag" merge --work w -o x.svdag 2>err2; merge=$?
 set -e
+kill -CONT $a
 wait $a || fail "the running shard failed"
 [ $same -eq 2 ] && grep -q "is running already" err || fail "the same shard twice at once: $same $(cat err)"
 [ $merge -eq 2 ] && grep -q "another build is using this work directory" err2 || fail "merge during a shard: $merge $(cat err2)"

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # svodag-serve end to end: the real server on a free loopback port, talked to
 # with curl. Every endpoint, the security cases, a kill -9 during a build
-# and a restart that resumes it, and readers while a build writes.
+# and a restart that resumes it, and readers while a build writes. A build
+# the test acts on is held at a crash point (SVODAG_CRASH_AT=...:stop), never
+# assumed to be still running.
 #   tests/serve_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -79,6 +81,24 @@ wait_for() { # wait_for ID STATE
   done
   fail "build $1 never reached $2: $(cat "$work/body")"
 }
+# wait_held ID: until the build of job ID has stopped at its crash point;
+# its pid in $held
+wait_held() {
+  held=
+  for _ in $(seq 600); do
+    held=$(pgrep -f -- "--work $root/.work/$1 " || true)
+    [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && return 0
+    sleep 0.1
+  done
+  fail "the build of $1 never stopped at its crash point: $(curl -s "$base/v1/builds/$1")"
+}
+stop_server() {
+  kill -TERM "$pid"
+  wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
+  pid=
+}
+# Builds of a server started so stop at their first built tile.
+hold=tile-built:1:stop
 submit() { # submit JSON: the new build's id
   expect 202 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d "$1"
   sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"
@@ -215,21 +235,14 @@ head -c 3000000 /dev/urandom >"$work/big.bin"
 expect 413 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/big.bin"
 json_error
 expect 400 POST "/v1/builds?format=xyz&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$mesh"
-sleep 0.2
+# Removed when the request ends, which may be just after the answer.
+for _ in $(seq 100); do [ -z "$(ls "$root/.uploads")" ] && break; sleep 0.1; done
 [ -z "$(ls "$root/.uploads")" ] || fail "a refused upload was left behind"
 
-# --- a failing build names its input; a cancelled one leaves nothing ------------------
+# --- a failing build names its input ------------------------------------------------
 bad=$(submit '{"input": "bad.ply", "depth": 6}')
 wait_for "$bad" failed
 grep -q 'bad.ply' "$work/body" || fail "the failure does not name the input: $(cat "$work/body")"
-slow=$(submit '{"input": "scan.ply", "depth": 15}')
-for _ in $(seq 100); do
-  grep -q '"state":"running"' <(curl -s "$base/v1/builds/$slow") && break
-  sleep 0.05
-done
-expect 200 DELETE "/v1/builds/$slow" "${auth[@]}"
-wait_for "$slow" cancelled
-[ ! -e "$root/$slow.svdag" ] && [ ! -e "$root/.work/$slow" ] || fail "a cancelled build left files: $(ls -la "$root" "$root/.work")"
 
 # --- previews ---------------------------------------------------------------------
 expect 200 GET "/v1/dags/bunny/preview.png?width=64&height=48&azimuth=10&elevation=30"
@@ -246,8 +259,8 @@ expect 400 GET "/v1/dags/bunny/preview.png?width=0"
 expect 400 GET "/v1/dags/bunny/preview.png?zoom=2"
 
 # --- readers while a build writes: every response whole, the listing only valid DAGs ----
-"$svodag" build "$inputs/scan.ply" -o "$work/reference13.svdag" --depth 13 --threads 1 2>/dev/null
-big=$(submit '{"input": "scan.ply", "depth": 13}')
+"$svodag" build "$inputs/scan.ply" -o "$work/reference11.svdag" --depth 11 --threads 1 2>/dev/null
+busy=$(submit '{"input": "scan.ply", "depth": 11}')
 sum=$(sha256sum <"$root/bunny.svdag")
 for round in $(seq 8); do
   readers=()
@@ -262,22 +275,34 @@ for round in $(seq 8); do
   python3 -c 'import json,sys; json.load(open(sys.argv[1]))' "$work/list" || fail "the listing was not JSON during a build"
   grep -q '\.tmp' "$work/list" && fail "the listing shows a temporary file"
 done
+wait_for "$busy" done
+cmp -s "$root/$busy.svdag" "$work/reference11.svdag" || fail "the build read during differs from svodag build"
+
+# From here the builds stop at their first built tile, until the test acts.
+stop_server
+SVODAG_CRASH_AT=$hold start_server
+
+# --- a cancelled build leaves nothing --------------------------------------------------
+slow=$(submit '{"input": "scan.ply", "depth": 11}')
+wait_held "$slow"
+expect 200 DELETE "/v1/builds/$slow" "${auth[@]}"
+wait_for "$slow" cancelled
+[ ! -e "$root/$slow.svdag" ] && [ ! -e "$root/.work/$slow" ] || fail "a cancelled build left files: $(ls -la "$root" "$root/.work")"
 
 # --- kill -9 during a build, restart: it resumes and gives the same bytes -------------
-for _ in $(seq 400); do
-  grep -q '"stage":"tiles"' <(curl -s "$base/v1/builds/$big") && break
-  sleep 0.05
-done
-grep -q '"state":"running"' <(curl -s "$base/v1/builds/$big") || fail "the build to kill is not running: $(curl -s "$base/v1/builds/$big")"
+big=$(submit '{"input": "scan.ply", "depth": 11}')
+wait_held "$big"
+grep -q '"state":"running"' <(curl -s "$base/v1/builds/$big") || fail "the held build is not running: $(curl -s "$base/v1/builds/$big")"
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 pid=
-sleep 0.5
-pgrep -f -- "--work $root/.work/$big" >/dev/null && fail "the build outlived the killed server"
+# The build dies with the server (PR_SET_PDEATHSIG): wait until it is gone.
+for _ in $(seq 100); do kill -0 "$held" 2>/dev/null || break; sleep 0.1; done
+kill -0 "$held" 2>/dev/null && fail "the build outlived the killed server"
 start_server
 wait_for "$big" done
 expect 200 GET "/v1/dags/$big"
-cmp -s "$work/body" "$work/reference13.svdag" || fail "the resumed build differs from an uninterrupted one"
+cmp -s "$work/body" "$work/reference11.svdag" || fail "the resumed build differs from an uninterrupted one"
 
 # Every path and method of docs/openapi.yaml is routed (not the generic 404
 # or a 405).
@@ -307,12 +332,10 @@ grep -q 'svodag_http_response_bytes_total' "$work/body" || fail "metrics: bytes"
 # SIGTERM to the server's process group while a build runs (what Ctrl-C or
 # a service manager does): the server stops, the build stays "running" (not
 # failed), and the next start finishes it with the same bytes.
-cp "$work/reference13.svdag" "$work/keep13.svdag"
-term=$(submit '{"input": "scan.ply", "depth": 13}')
-for _ in $(seq 400); do
-  grep -q '"stage":"tiles"' <(curl -s "$base/v1/builds/$term") && break
-  sleep 0.05
-done
+stop_server
+SVODAG_CRASH_AT=$hold start_server
+term=$(submit '{"input": "scan.ply", "depth": 11}')
+wait_held "$term"
 kill -TERM -- "-$pid"
 wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
 pid=
@@ -321,13 +344,11 @@ expect 200 GET "/v1/builds/$term"
 grep -q '"state":"failed"' "$work/body" && fail "a build was marked failed by the server's stop: $(cat "$work/body")"
 wait_for "$term" done
 expect 200 GET "/v1/dags/$term"
-cmp -s "$work/body" "$work/keep13.svdag" || fail "the build resumed after SIGTERM differs"
+cmp -s "$work/body" "$work/reference11.svdag" || fail "the build resumed after SIGTERM differs"
 
 # Without a token, a write from a browser (it sends Origin) is refused; a
 # tool's is not.
 expect 401 POST /v1/builds -H "Origin: https://evil.example" -H "Content-Type: text/plain" --data-binary "@$mesh"
 expect 202 POST /v1/builds -H "Content-Type: application/json" -d '{"input": "scan.ply", "depth": 6}'
-kill -TERM "$pid"
-wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
-pid=
+stop_server
 echo "serve_test: ok"
