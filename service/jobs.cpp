@@ -139,7 +139,8 @@ int lockRoot(const std::string& root, const std::string& dir) {
 // named it, the server's files relative to the root.
 std::string errorForClients(const std::string& text, const std::string& root, const BuildRequest& r) {
   std::string out = text;
-  for (size_t at; !r.inputPath.empty() && (at = out.find(r.inputPath)) != std::string::npos;) out.replace(at, r.inputPath.size(), r.inputName);
+  for (size_t at = 0; !r.inputPath.empty() && (at = out.find(r.inputPath, at)) != std::string::npos; at += r.inputName.size())
+    out.replace(at, r.inputPath.size(), r.inputName);
   return relativeTo(out, root);
 }
 
