@@ -129,9 +129,8 @@ int lockRoot(const std::string& root, const std::string& dir) {
                                       ") is serving this root; stop it first, or give another --root");
   }
   const std::string self = std::to_string(::getpid()) + "\n";
-  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, self.data(), self.size(), 0) != ssize_t(self.size())) {
-    // The pid is only for the message above; the lock holds without it.
-  }
+  // The pid is only for the message above: the lock holds without it.
+  [[maybe_unused]] const bool noted = ::ftruncate(fd, 0) == 0 && ::pwrite(fd, self.data(), self.size(), 0) == ssize_t(self.size());
   return fd;
 }
 
@@ -270,8 +269,7 @@ bool JobRunner::cancel(const std::string& id) {
     Statement update(db_, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
     if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
-    std::error_code ignored;
-    std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+    removeWork(id);
   } else if (job->state == JobState::Running || taken) {
     Live& live = live_[id];
     live.cancelRequested = true;
@@ -306,8 +304,7 @@ void JobRunner::work() {
       run(id);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "svodag-serve: job %s: %s\n", id.c_str(), e.what());
-      std::error_code ignored;
-      std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+      removeWork(id);
       setState(id, JobState::Failed, relativeTo(e.what(), config_.root));
     }
     std::lock_guard lock(mutex_);
@@ -315,10 +312,15 @@ void JobRunner::work() {
   }
 }
 
-void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
-  // Nothing resumes an ended job: its work directory and upload go.
+void JobRunner::removeWork(const std::string& id) {
   std::error_code ignored;
   std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
+}
+
+void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
+  // Nothing resumes an ended job: its work directory and upload go.
+  removeWork(id);
+  std::error_code ignored;
   if (request.uploaded) std::filesystem::remove(request.inputPath, ignored);
   setState(id, state, errorForClients(error, config_.root, request));
 }

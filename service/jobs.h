@@ -102,6 +102,7 @@ class JobRunner {
   // The end of a job: its work directory and upload removed, its state and
   // error (as a client may see it) recorded.
   void finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error);
+  void removeWork(const std::string& id);  // ROOT/.work/ID, if there is one
   std::optional<JobStatus> loadLocked(const std::string& id);
 
   RunnerConfig config_;
