@@ -1,5 +1,7 @@
 // The svodag command line: parses, calls the library, maps errors to exit
-// codes (docs/cli.md). Nothing here knows how a stage works.
+// codes (docs/cli.md). Nothing here knows how a stage works. The commands
+// that need OpenVDB or OpenImageIO run in svodag-vdb and svodag-render
+// (apps/commands.h), so that this binary does not load them.
 #include <CLI/CLI.hpp>
 #include <unistd.h>
 
@@ -8,23 +10,16 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
 #include "formats/mesh/mesh.h"
-#include "formats/stats.h"
 #include "formats/svdag.h"
-#include "formats/vdb.h"
 #include "pipeline/build.h"
-#include "render/render.h"
 
 using namespace svodag;
 
 namespace {
-
-void refuseToReplace(const std::string& path, bool force) {
-  if (!force && std::filesystem::exists(path))
-    throw Error(ErrorKind::Usage, path + ": exists already; give --force to replace it");
-}
 
 int runInfo(const std::string& path) {
   const SvdagFile file = SvdagFile::open(path);
@@ -53,58 +48,6 @@ int runVerify(const std::string& path) {
   const std::string fault = findMinimalityFault(file.contents().dag);
   if (!fault.empty()) throw Error(ErrorKind::Format, path + ": not a minimal canonical DAG: " + fault);
   std::printf("%s: valid (%llu voxels, minimal DAG)\n", path.c_str(), static_cast<unsigned long long>(file.contents().voxelCount));
-  return 0;
-}
-
-int runStats(const std::string& path, bool json) {
-  const SvdagFile file = SvdagFile::open(path);
-  const DagStats stats = computeStats(file.contents(), std::filesystem::temp_directory_path().string());
-  std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
-  return 0;
-}
-
-int runExportVdb(const std::string& in, const std::string& out, bool force) {
-  refuseToReplace(out, force);
-  const SvdagFile file = SvdagFile::open(in);
-  checkDecodableInMemory(file.contents().dag, in, 16 + 64);  // bricks, and OpenVDB's leaf nodes
-  exportVdb(decodeDag(file.contents().dag), file.contents().transform, out);
-  return 0;
-}
-
-int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, bool force) {
-  refuseToReplace(out, force);
-  const uint64_t voxels = importVdbToSvdag(in, out, gridName);
-  std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());
-  return 0;
-}
-
-// `in` is a .svdag file (rendered with `defaults`, framed to fit) or a scene
-// file (.json); the command line's view options are for the former only.
-int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven, int threads,
-              const std::string& layout, bool force) {
-  Scene scene;
-  if (std::filesystem::path(in).extension() == ".json") {
-    if (viewOptionsGiven)
-      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave out --width, --height, --azimuth, --elevation, --lod");
-    scene = readScene(in);
-  } else {
-    scene = std::move(defaults);
-    scene.dag = in;
-  }
-  if (threads > 0) scene.threads = threads;
-  refuseToReplace(out, force);
-  const SvdagFile file = SvdagFile::open(scene.dag);
-  const auto tracer = makeDagTracer(file.contents().dag, layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
-  RenderStats stats;
-  const Image image = render(*tracer, file.contents().transform, scene, &stats);
-  writeImage(image, out);
-  // Only the effects the scene lists are traced; the counts show it.
-  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
-               out.c_str(), scene.width, scene.height, static_cast<unsigned long long>(stats.primaryRays),
-               static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.beams),
-               static_cast<unsigned long long>(stats.emptyBeams), static_cast<unsigned long long>(stats.shadowRays),
-               static_cast<unsigned long long>(stats.aoRays), double(stats.rays()) / stats.seconds / 1e6,
-               double(stats.steps) / double(std::max<uint64_t>(1, stats.rays())), stats.seconds);
   return 0;
 }
 
@@ -221,53 +164,17 @@ int main(int argc, char** argv) {
   infoCmd->add_option("file", path)->required();
   auto* verifyCmd = app.add_subcommand("verify", "validate a .svdag file completely, minimality included");
   verifyCmd->add_option("file", path)->required();
-  bool json = false;
-  auto* statsCmd = app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
-  statsCmd->add_option("file", path)->required();
-  statsCmd->add_flag("--json", json, "one JSON object instead of tables");
-
-  std::string in, out, gridName;
-  bool vdb = false;
-  auto* exportCmd = app.add_subcommand("export", "write the voxels in another format");
-  exportCmd->add_flag("--vdb", vdb, "as an OpenVDB MaskGrid")->required();
-  exportCmd->add_option("input", in, "the .svdag file")->required();
-  exportCmd->add_option("output", out, "the .vdb file")->required();
-  exportCmd->add_flag("-f,--force", force, "replace the output if it exists");
-  auto* importCmd = app.add_subcommand("import", "make a .svdag file from another format");
-  importCmd->add_flag("--vdb", vdb, "from an OpenVDB grid's active voxels")->required();
-  importCmd->add_option("input", in, "the .vdb file")->required();
-  importCmd->add_option("-o,--output", out, "the .svdag file")->required();
-  importCmd->add_option("--grid", gridName, "the grid to take (default: the first)");
-  importCmd->add_flag("-f,--force", force, "replace the output if it exists");
-  Scene renderDefaults;
-  int renderThreads = 0;
-  std::string renderLayout = "in-place";
-  auto* renderCmd = app.add_subcommand("render", "a picture of a .svdag file (framed to fit) or of a scene file (.json): camera, size, shading, shadows, ambient occlusion");
-  renderCmd->add_option("input", in, "the .svdag file, or a scene .json (docs/rendering.md)")->required();
-  renderCmd->add_option("-o,--output", out, "the image (.png for people; .exr with depth and normal channels; any OpenImageIO format)")->required();
-  auto* widthOpt = renderCmd->add_option("--width", renderDefaults.width, "pixels (default 1024)");
-  auto* heightOpt = renderCmd->add_option("--height", renderDefaults.height, "pixels (default 1024)");
-  auto* azimuthOpt = renderCmd->add_option("--azimuth", renderDefaults.camera.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
-  auto* elevationOpt = renderCmd->add_option("--elevation", renderDefaults.camera.elevationDegrees, "camera elevation in degrees (default 20)");
-  auto* lodOpt = renderCmd->add_option("--lod", renderDefaults.lodPixels,
-                                       "stop primary rays at cubes no wider than this many pixels (default 0: every ray to its voxel)");
-  renderCmd->add_option("-t,--threads", renderThreads, "threads (default: one per core)");
-  renderCmd->add_option("--layout", renderLayout,
-                        "in-place: trace the file where it lies (default); tracing: copy the DAG into the traversal's layout first "
-                        "(faster rays, about 1.6 times the DAG's bytes in memory)")
-      ->check(CLI::IsMember({"in-place", "tracing"}));
-  renderCmd->add_flag("-f,--force", force, "replace the output if it exists");
+  VdbCommands vdbCommands;
+  addVdbCommands(app, vdbCommands);
+  RenderCommand renderCommand;
+  addRenderCommand(app, renderCommand);
+  std::string in, out;
   auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
   convertCmd->add_option("input", in, "the mesh")->required();
   convertCmd->add_option("-o,--output", out, "the .ply file")->required();
   convertCmd->add_flag("-f,--force", force, "replace the output if it exists");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : static_cast<int>(ErrorKind::Usage);
-  }
+  if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
 
   try {
     if (*buildCmd) {
@@ -317,26 +224,15 @@ int main(int argc, char** argv) {
     }
     if (*infoCmd) return runInfo(path);
     if (*verifyCmd) return runVerify(path);
-    if (*statsCmd) return runStats(path, json);
-    if (*exportCmd) return runExportVdb(in, out, force);
-    if (*renderCmd)
-      return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() + lodOpt->count() > 0,
-                       renderThreads, renderLayout, force);
-    if (*importCmd) return runImportVdb(in, out, gridName, force);
+    if (vdbCommands.chosen()) runSiblingInstead("svodag-vdb", argv);
+    if (renderCommand.chosen()) runSiblingInstead("svodag-render", argv);
     if (*convertCmd) {
       refuseToReplace(out, force);
       writeBinaryPly(readMesh(in), out);
       return 0;
     }
-  } catch (const Error& e) {
-    std::fprintf(stderr, "svodag: error: %s\n", e.what());
-    return static_cast<int>(e.kind());
-  } catch (const std::bad_alloc&) {
-    std::fprintf(stderr, "svodag: error: out of memory\n");
-    return static_cast<int>(ErrorKind::Io);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "svodag: internal error: %s\n", e.what());
-    return static_cast<int>(ErrorKind::Internal);
+  } catch (...) {
+    return reportFailure();
   }
   return 0;
 }

@@ -7,12 +7,12 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
-#include <climits>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "apps/commands.h"
 #include "core/error.h"
 #include "pipeline/build.h"  // parseByteSize: the sizes svodag build takes
 #include "service/catalog.h"
@@ -32,15 +32,6 @@ std::string readToken(const std::string& path) {
   if (token.empty()) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token file is empty");
   if (token.find_first_of(" \t\r\n") != std::string::npos) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token has white space in it");
   return token;
-}
-
-// The `svodag` beside this executable (both are built and installed together).
-std::string siblingSvodag() {
-  char self[PATH_MAX];
-  const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  if (n <= 0) return "svodag";
-  self[n] = 0;
-  return (std::filesystem::path(self).parent_path() / "svodag").string();
 }
 
 }  // namespace
@@ -76,7 +67,7 @@ int main(int argc, char** argv) {
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
     server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
     runner.root = server.root;
-    if (runner.svodagBinary.empty()) runner.svodagBinary = siblingSvodag();
+    if (runner.svodagBinary.empty()) runner.svodagBinary = svodag::siblingExecutable("svodag");
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
       throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
 

@@ -9,4 +9,4 @@ add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh
 # Ray tracing against Embree (triangles) and OpenVDB (voxels): bench/trace/run.sh.
 find_package(embree 3 REQUIRED)
 add_executable(trace_bench trace/trace_bench.cpp trace/embree_peer.cpp trace/vdb_peer.cpp)
-target_link_libraries(trace_bench PRIVATE svodag::render svodag::pipeline svodag::formats embree OpenVDB::openvdb Threads::Threads)
+target_link_libraries(trace_bench PRIVATE svodag::image svodag::render svodag::pipeline svodag::formats embree OpenVDB::openvdb Threads::Threads)

@@ -14,11 +14,21 @@ add_library(svodag_formats
   mesh/text_scan.cpp
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp
-  stats.cpp
   svdag.cpp
-  vdb.cpp
 )
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats
   PUBLIC svodag::core
-  PRIVATE OpenVDB::openvdb ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco)
+  PRIVATE ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco)
+
+# OpenVDB interop and the seed's comparison (which measures an OpenVDB grid):
+# a target of its own, so that only the commands that use OpenVDB load it and
+# its hundreds of shared libraries (svodag-vdb; docs/memory.md).
+add_library(svodag_vdb
+  stats.cpp
+  vdb.cpp
+)
+add_library(svodag::vdb ALIAS svodag_vdb)
+target_link_libraries(svodag_vdb
+  PUBLIC svodag::formats
+  PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json)

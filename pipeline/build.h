@@ -11,6 +11,8 @@
 
 namespace svodag {
 
+struct ImportedVolume;  // formats/vdb.h
+
 struct BuildOptions {
   std::vector<std::string> inputs;
   std::string output;
@@ -90,8 +92,9 @@ int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = 
 // How many tiles to build at once within the budget (at most `threads`).
 int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false);
 
-// The active voxels of an OpenVDB grid as a .svdag file (same world transform).
-// An empty gridName takes the file's first grid.
-uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName);
+// The active voxels of an OpenVDB grid, as importVdb (formats/vdb.h, in
+// svodag::vdb, which the pipeline does not link) read them from vdbPath, as
+// a .svdag file with the same world transform; returns the voxel count.
+uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vdbPath, const std::string& output);
 
 }  // namespace svodag

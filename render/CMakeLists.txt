@@ -1,5 +1,4 @@
-# Ray traversal of the DAG and pictures of it. OpenImageIO stays inside
-# render.cpp.
+# Ray traversal of the DAG and pictures of it.
 add_library(svodag_render
   render.cpp
   slab.cpp
@@ -8,4 +7,13 @@ add_library(svodag_render
 add_library(svodag::render ALIAS svodag_render)
 target_link_libraries(svodag_render
   PUBLIC svodag::core svodag::formats
-  PRIVATE OpenImageIO::OpenImageIO Threads::Threads nlohmann_json::nlohmann_json)
+  PRIVATE Threads::Threads nlohmann_json::nlohmann_json)
+
+# Pictures to files: OpenImageIO sits in a target of its own, so that only
+# the commands that write images load it (svodag-render, svodag-serve;
+# docs/memory.md).
+add_library(svodag_image image_file.cpp)
+add_library(svodag::image ALIAS svodag_image)
+target_link_libraries(svodag_image
+  PUBLIC svodag::render
+  PRIVATE svodag::formats OpenImageIO::OpenImageIO)

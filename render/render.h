@@ -3,8 +3,8 @@
 // and the effects it calls for, and only those are traced: a scene without
 // shadows casts no shadow ray, one without ambient occlusion no AO ray; the
 // counts in RenderStats say what was traced. Images go out through
-// OpenImageIO: PNG (or any 8-bit format) for people, EXR with depth, normal
-// and coverage channels for tools.
+// writeImage (render/image_file.h, OpenImageIO): PNG (or any 8-bit format)
+// for people, EXR with depth, normal and coverage channels for tools.
 #include <array>
 #include <cstdint>
 #include <optional>
@@ -133,10 +133,5 @@ struct PrimaryStats {
 };
 void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const PrimaryRays& options, PixelSink& sink,
                       PrimaryStats* stats = nullptr);
-
-// By the extension, through OpenImageIO: .exr gets float R, G, B, A, Z and
-// N.x, N.y, N.z; other formats 8-bit RGB. Written to a temporary name and
-// renamed, like every output.
-void writeImage(const Image& image, const std::string& path);
 
 }  // namespace svodag

@@ -3,6 +3,7 @@
 // from axis-aligned, 45 degree and diagonal views; shadows and ambient
 // occlusion where they must be and nowhere else; only the effects a scene
 // lists are traced; scene files are checked key by key.
+#include "render/image_file.h"
 #include "render/render.h"
 
 #include <gtest/gtest.h>

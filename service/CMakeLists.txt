@@ -14,4 +14,4 @@ add_library(svodag_service
 add_library(svodag::service ALIAS svodag_service)
 target_link_libraries(svodag_service
   PUBLIC svodag::formats
-  PRIVATE svodag::render PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE svodag::render svodag::image PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)

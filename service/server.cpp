@@ -20,6 +20,7 @@
 
 #include "core/error.h"
 #include "formats/svdag.h"
+#include "render/image_file.h"
 #include "render/render.h"
 #include "render/trace.h"
 #include "service/catalog.h"

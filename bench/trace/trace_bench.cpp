@@ -21,6 +21,7 @@
 #include "formats/mesh/mesh.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
+#include "render/image_file.h"
 #include "render/render.h"
 #include "render/trace.h"
 

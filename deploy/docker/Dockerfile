@@ -13,7 +13,7 @@ RUN bash deploy/install-deps.sh \
  && ninja -C build \
  && ctest --test-dir build --output-on-failure -j2 -E "fuzz|slurm" \
  && mkdir -p /out/bin /out/lib \
- && cp build/apps/svodag build/apps/svodag-serve /out/bin/ \
+ && cp build/apps/svodag build/apps/svodag-vdb build/apps/svodag-render build/apps/svodag-serve /out/bin/ \
  && find build -name 'libsvodag_*.so' -exec cp {} /out/lib/ \;
 
 FROM debian:bookworm-slim

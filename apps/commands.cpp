@@ -1,0 +1,97 @@
+#include "apps/commands.h"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <climits>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <new>
+
+#include "core/error.h"
+
+namespace svodag {
+
+void addVdbCommands(CLI::App& app, VdbCommands& c) {
+  c.stats = app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
+  c.stats->add_option("file", c.path)->required();
+  c.stats->add_flag("--json", c.json, "one JSON object instead of tables");
+
+  c.exportVdb = app.add_subcommand("export", "write the voxels in another format");
+  c.exportVdb->add_flag("--vdb", c.vdb, "as an OpenVDB MaskGrid")->required();
+  c.exportVdb->add_option("input", c.in, "the .svdag file")->required();
+  c.exportVdb->add_option("output", c.out, "the .vdb file")->required();
+  c.exportVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
+  c.importVdb = app.add_subcommand("import", "make a .svdag file from another format");
+  c.importVdb->add_flag("--vdb", c.vdb, "from an OpenVDB grid's active voxels")->required();
+  c.importVdb->add_option("input", c.in, "the .vdb file")->required();
+  c.importVdb->add_option("-o,--output", c.out, "the .svdag file")->required();
+  c.importVdb->add_option("--grid", c.gridName, "the grid to take (default: the first)");
+  c.importVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
+}
+
+void addRenderCommand(CLI::App& app, RenderCommand& c) {
+  c.command = app.add_subcommand("render", "a picture of a .svdag file (framed to fit) or of a scene file (.json): camera, size, shading, shadows, ambient occlusion");
+  c.command->add_option("input", c.in, "the .svdag file, or a scene .json (docs/rendering.md)")->required();
+  c.command->add_option("-o,--output", c.out, "the image (.png for people; .exr with depth and normal channels; any OpenImageIO format)")->required();
+  c.width = c.command->add_option("--width", c.defaults.width, "pixels (default 1024)");
+  c.height = c.command->add_option("--height", c.defaults.height, "pixels (default 1024)");
+  c.azimuth = c.command->add_option("--azimuth", c.defaults.camera.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
+  c.elevation = c.command->add_option("--elevation", c.defaults.camera.elevationDegrees, "camera elevation in degrees (default 20)");
+  c.lod = c.command->add_option("--lod", c.defaults.lodPixels,
+                                "stop primary rays at cubes no wider than this many pixels (default 0: every ray to its voxel)");
+  c.command->add_option("-t,--threads", c.threads, "threads (default: one per core)");
+  c.command->add_option("--layout", c.layout,
+                        "in-place: trace the file where it lies (default); tracing: copy the DAG into the traversal's layout first "
+                        "(faster rays, about 1.6 times the DAG's bytes in memory)")
+      ->check(CLI::IsMember({"in-place", "tracing"}));
+  c.command->add_flag("-f,--force", c.force, "replace the output if it exists");
+}
+
+std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : static_cast<int>(ErrorKind::Usage);
+  }
+  return std::nullopt;
+}
+
+int reportFailure() {
+  try {
+    throw;
+  } catch (const Error& e) {
+    std::fprintf(stderr, "svodag: error: %s\n", e.what());
+    return static_cast<int>(e.kind());
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "svodag: error: out of memory\n");
+    return static_cast<int>(ErrorKind::Io);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "svodag: internal error: %s\n", e.what());
+    return static_cast<int>(ErrorKind::Internal);
+  }
+}
+
+void refuseToReplace(const std::string& path, bool force) {
+  if (!force && std::filesystem::exists(path))
+    throw Error(ErrorKind::Usage, path + ": exists already; give --force to replace it");
+}
+
+std::string siblingExecutable(const std::string& name) {
+  char self[PATH_MAX];
+  const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
+  if (n <= 0) return name;
+  self[n] = 0;
+  return (std::filesystem::path(self).parent_path() / name).string();
+}
+
+void runSiblingInstead(const std::string& name, char** argv) {
+  const std::string path = siblingExecutable(name);
+  ::execv(path.c_str(), argv);
+  throw Error(ErrorKind::Usage, path + ": cannot run it (" + std::strerror(errno) + "); svodag runs " + name +
+                                    " for this command, and `ninja -C build svodag` builds it beside svodag");
+}
+
+}  // namespace svodag

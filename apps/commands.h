@@ -1,0 +1,57 @@
+#pragma once
+// What svodag and the executables beside it share. The commands that need
+// OpenVDB or OpenImageIO are defined here once: svodag parses every command
+// and, for these, runs svodag-vdb (stats, export, import) or svodag-render
+// (render) in its place with the same arguments; they parse them again with
+// the same definitions. So `svodag build` never loads the heavy libraries
+// (docs/memory.md).
+#include <CLI/CLI.hpp>
+#include <optional>
+#include <string>
+
+#include "render/render.h"  // Scene, the render command's defaults
+
+namespace svodag {
+
+struct VdbCommands {
+  CLI::App *stats = nullptr, *exportVdb = nullptr, *importVdb = nullptr;
+  std::string path;  // stats
+  bool json = false;
+  std::string in, out, gridName;  // export, import
+  bool vdb = false, force = false;
+  bool chosen() const { return stats->parsed() || exportVdb->parsed() || importVdb->parsed(); }
+};
+// stats, export --vdb and import --vdb.
+void addVdbCommands(CLI::App& app, VdbCommands& commands);
+
+struct RenderCommand {
+  CLI::App* command = nullptr;
+  std::string in, out;
+  Scene defaults;
+  CLI::Option *width = nullptr, *height = nullptr, *azimuth = nullptr, *elevation = nullptr, *lod = nullptr;
+  int threads = 0;
+  std::string layout = "in-place";
+  bool force = false;
+  bool chosen() const { return command->parsed(); }
+  bool viewOptionsGiven() const { return width->count() + height->count() + azimuth->count() + elevation->count() + lod->count() > 0; }
+};
+void addRenderCommand(CLI::App& app, RenderCommand& command);
+
+// Parses; an exit code when the process should stop here (help, version,
+// a usage error: 2), nothing when the command should run.
+std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv);
+
+// Call in a catch (...): says what failed on stderr and gives the exit code
+// of its class (docs/cli.md).
+int reportFailure();
+
+void refuseToReplace(const std::string& path, bool force);
+
+// `name` beside the running executable: they are built and installed together.
+std::string siblingExecutable(const std::string& name);
+
+// Runs `name` (beside this executable) in place of this process with the
+// same arguments; returns only by throwing, when it cannot be run.
+[[noreturn]] void runSiblingInstead(const std::string& name, char** argv);
+
+}  // namespace svodag

@@ -1,0 +1,60 @@
+// svodag-vdb: svodag's commands that use OpenVDB (stats, export --vdb,
+// import --vdb). svodag runs it in its own place for them, with the same
+// arguments (apps/commands.h), so that only these commands load OpenVDB.
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+
+#include "apps/commands.h"
+#include "core/dag.h"
+#include "core/error.h"
+#include "formats/stats.h"
+#include "formats/svdag.h"
+#include "formats/vdb.h"
+#include "pipeline/build.h"
+
+using namespace svodag;
+
+namespace {
+
+int runStats(const std::string& path, bool json) {
+  const SvdagFile file = SvdagFile::open(path);
+  const DagStats stats = computeStats(file.contents(), std::filesystem::temp_directory_path().string());
+  std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
+  return 0;
+}
+
+int runExportVdb(const std::string& in, const std::string& out, bool force) {
+  refuseToReplace(out, force);
+  const SvdagFile file = SvdagFile::open(in);
+  checkDecodableInMemory(file.contents().dag, in, 16 + 64);  // bricks, and OpenVDB's leaf nodes
+  exportVdb(decodeDag(file.contents().dag), file.contents().transform, out);
+  return 0;
+}
+
+int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, bool force) {
+  refuseToReplace(out, force);
+  const ImportedVolume volume = importVdb(in, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName));
+  const uint64_t voxels = writeImportedVolume(volume, in, out);
+  std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"svodag-vdb: svodag's commands that use OpenVDB (svodag runs it for them)"};
+  app.require_subcommand(1);
+  VdbCommands c;
+  addVdbCommands(app, c);
+  if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
+  try {
+    if (*c.stats) return runStats(c.path, c.json);
+    if (*c.exportVdb) return runExportVdb(c.in, c.out, c.force);
+    return runImportVdb(c.in, c.out, c.gridName, c.force);
+  } catch (...) {
+    return reportFailure();
+  }
+}
