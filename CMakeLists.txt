@@ -10,6 +10,9 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1")
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# A binary names only the shared libraries it uses: a library linked for one
+# command's sake is not loaded by the others (docs/memory.md).
+add_link_options(LINKER:--as-needed)
 
 # Debian's OpenVDB ships its Find module outside CMake's default search path.
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)

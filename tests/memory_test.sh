@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The memory bar (docs/memory.md): svodag links neither OpenImageIO nor
+# OpenVDB (the commands that need them run in svodag-vdb and svodag-render),
+# starts small, builds the bunny at depth 9 in the goal's 40 MB and holds
+# --memory 64M at depth 12 to 1.1 times; without its helpers beside it, a
+# command that needs one says so.
+#   tests/memory_test.sh SVODAG_BINARY MESH
+set -euo pipefail
+svodag=$1
+mesh=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "memory_test: FAIL: $*" >&2; exit 1; }
+
+# Peak RSS in kB of a command whose output goes to $work/out.
+peak_kb() {
+  /usr/bin/time -f "%M" -o "$work/rss" "$@" >"$work/out" 2>&1 || fail "$* failed: $(cat "$work/out")"
+  cat "$work/rss"
+}
+
+ldd "$svodag" >"$work/ldd"
+heavy=$(grep -i -E 'libOpenImageIO|libopenvdb' "$work/ldd" || true)
+[ -z "$heavy" ] || fail "svodag links $(echo "$heavy" | awk '{print $1}' | tr '\n' ' ')"
+
+kb=$(peak_kb "$svodag" --help)
+[ "$kb" -lt $((20 * 1024)) ] || fail "svodag --help peaked at $kb kB (bar: 20 MB)"
+
+kb=$(peak_kb "$svodag" build "$mesh" -o "$work/d9.svdag" --depth 9 --threads 2 --progress none)
+[ "$kb" -lt $((40 * 1024)) ] || fail "the depth-9 build peaked at $kb kB (bar: 40 MB)"
+
+kb=$(peak_kb "$svodag" build "$mesh" -o "$work/d12.svdag" --depth 12 --threads 2 --memory 64M --progress none)
+[ "$kb" -le $((64 * 1024 * 11 / 10)) ] || fail "the depth-12 build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MB)"
+
+# svodag alone, without svodag-vdb and svodag-render beside it: its own
+# commands work, the others fail with a usage error naming the helper.
+mkdir "$work/alone"
+cp "$svodag" "$work/alone/svodag"
+"$work/alone/svodag" verify "$work/d9.svdag" >/dev/null || fail "verify without the helpers"
+for cmd in "stats $work/d9.svdag:svodag-vdb" "render $work/d9.svdag -o $work/x.png:svodag-render"; do
+  set +e
+  "$work/alone/svodag" ${cmd%:*} 2>"$work/err"; code=$?
+  set -e
+  [ $code -eq 2 ] || fail "${cmd%% *} without ${cmd##*:} exited $code: $(cat "$work/err")"
+  grep -q "${cmd##*:}: cannot run it" "$work/err" || fail "${cmd%% *} without ${cmd##*:}: $(cat "$work/err")"
+done
+echo "memory_test: ok"
