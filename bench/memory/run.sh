@@ -18,9 +18,7 @@ budgets=(${BUDGETS:-64M 128M 256M 512M 1G})
 depths=(${DEPTHS:-12})
 threads=${THREADS:-2}
 mesh="$top/data/bunny.ply"
-for exe in svodag svodag-vdb svodag-render svodag-serve; do
-  [ -x "$build/apps/$exe" ] || { echo "run.sh: $build/apps/$exe is missing; build first" >&2; exit 1; }
-done
+[ -x "$build/apps/svodag" ] || { echo "run.sh: $build/apps/svodag is missing; build first" >&2; exit 1; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
@@ -40,8 +38,10 @@ echo "|---|---|---|"
 row() {  # label, binary
   echo "| $1 | $(ldd "$2" | wc -l) | $(mb "$(peak_kb "$2" --help)") MB |"
 }
-[ -n "$before" ] && row "svodag ($before)" "$before/apps/svodag"
-for exe in svodag svodag-vdb svodag-render svodag-serve; do row "$exe" "$build/apps/$exe"; done
+if [ -n "$before" ]; then row "svodag ($before)" "$before/apps/svodag"; fi
+for exe in svodag svodag-vdb svodag-render svodag-serve; do  # the helpers are absent from builds before them
+  if [ -x "$build/apps/$exe" ]; then row "$exe" "$build/apps/$exe"; fi
+done
 echo
 
 echo "| --memory | depth | threads | peak RSS (time) | build's own report | peak RSS / --memory |"
