@@ -23,7 +23,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
 )
-target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::render svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
+target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
@@ -41,6 +41,8 @@ add_test(NAME resume_after_kill
 add_test(NAME disk_full_resume
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(disk_full_resume PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME memory_bar
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME deploy_files
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy_test.sh $<TARGET_FILE:svodag-serve>)
 add_test(NAME slurm_array_build
