@@ -48,7 +48,110 @@ using NodeStarts = std::vector<uint64_t>;
 
 bool isNodeStart(const NodeStarts& starts, uint64_t word) { return starts[word >> 6] >> (word & 63) & 1; }
 
+std::string metadataSizeFault(uint64_t bytes) {
+  return "metadata of " + std::to_string(bytes) + " bytes is larger than the limit of " + std::to_string(kMaxMetadataBytes);
+}
+
+// The offset of the first byte that is NUL or not part of well-formed UTF-8
+// (RFC 3629: no overlong forms, no surrogates, nothing above U+10FFFF);
+// text.size() when there is none.
+size_t firstBadUtf8Byte(std::string_view text) {
+  const auto* s = reinterpret_cast<const unsigned char*>(text.data());
+  const size_t n = text.size();
+  for (size_t i = 0; i < n;) {
+    const unsigned lead = s[i];
+    if (lead == 0) return i;
+    if (lead < 0x80) {
+      ++i;
+      continue;
+    }
+    // The second byte's range carries the overlong, surrogate and range rules.
+    size_t length = 0;
+    unsigned lo = 0x80, hi = 0xbf;
+    if (lead >= 0xc2 && lead <= 0xdf) length = 2;
+    else if (lead >= 0xe0 && lead <= 0xef) length = 3, lo = lead == 0xe0 ? 0xa0 : 0x80, hi = lead == 0xed ? 0x9f : 0xbf;
+    else if (lead >= 0xf0 && lead <= 0xf4) length = 4, lo = lead == 0xf0 ? 0x90 : 0x80, hi = lead == 0xf4 ? 0x8f : 0xbf;
+    else return i;
+    if (length > n - i || s[i + 1] < lo || s[i + 1] > hi) return i;
+    for (size_t k = 2; k < length; ++k)
+      if (s[i + k] < 0x80 || s[i + k] > 0xbf) return i;
+    i += length;
+  }
+  return n;
+}
+
+// Walks the JSON's events without building it, so nothing deeper or larger
+// than the limits is ever held; the first fault stops the parse.
+class MetadataShape final : public nlohmann::json_sax<nlohmann::json> {
+ public:
+  std::string fault;
+
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t) override { return value(); }
+  bool number_unsigned(number_unsigned_t) override { return value(); }
+  bool number_float(number_float_t, const string_t&) override { return value(); }
+  bool string(string_t&) override { return value(); }
+  bool binary(binary_t&) override { return value(); }
+  bool key(string_t&) override { return count(); }
+  bool start_object(std::size_t) override { return open(true); }
+  bool start_array(std::size_t) override { return open(false); }
+  bool end_object() override { return close(); }
+  bool end_array() override { return close(); }
+  bool parse_error(std::size_t byte, const std::string&, const nlohmann::detail::exception&) override {
+    // nlohmann counts bytes from 1; the byte it stopped at is byte - 1 from 0.
+    fault = ended_ ? "metadata is not one JSON object: text follows it at byte " + std::to_string(byte - 1)
+                   : "metadata is not a JSON object: invalid JSON at byte " + std::to_string(byte - 1);
+    return false;
+  }
+
+ private:
+  bool count() {
+    if (++items_ <= kMaxMetadataItems) return true;
+    fault = "metadata holds more than " + std::to_string(kMaxMetadataItems) + " values and keys";
+    return false;
+  }
+  bool value() {
+    if (items_ == 0) return top(false);
+    return count();
+  }
+  bool open(bool object) {
+    if (items_ == 0 && !top(object)) return false;
+    if (++depth_ > kMaxMetadataDepth) {
+      fault = "metadata is nested deeper than " + std::to_string(kMaxMetadataDepth) + " objects and arrays";
+      return false;
+    }
+    return count();
+  }
+  bool close() {
+    ended_ = --depth_ == 0;
+    return true;
+  }
+  bool top(bool object) {
+    if (!object) fault = "metadata is not a JSON object (its top-level value is not an object)";
+    return object;
+  }
+  int depth_ = 0;
+  uint64_t items_ = 0;
+  bool ended_ = false;  // the top-level object is closed
+};
+
 }  // namespace
+
+std::string metadataFault(std::string_view text) {
+  if (text.size() > kMaxMetadataBytes) return metadataSizeFault(text.size());
+  if (const size_t bad = firstBadUtf8Byte(text); bad < text.size())
+    return "metadata byte " + std::to_string(bad) + (text[bad] == 0 ? " is NUL" : " is not UTF-8");
+  // A BOM is not part of a JSON text (RFC 8259), though nlohmann skips one.
+  if (text.starts_with("\xef\xbb\xbf")) return "metadata starts with a byte order mark";
+  if (text.empty()) return "metadata is not a JSON object: the section is empty";
+  MetadataShape shape;
+  // strict: only whitespace may follow the value, up to the last byte (no
+  // NUL is left to stop the parser early).
+  if (!nlohmann::json::sax_parse(text, &shape, nlohmann::json::input_format_t::json, /*strict=*/true) && shape.fault.empty())
+    return "metadata is not a JSON object";
+  return shape.fault;
+}
 
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name) {
   // Sections are read in place as u32 and u64 arrays.
@@ -117,6 +220,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel ? 8 : 1;
     if (expectedKind == kMetadata && e.itemCount != e.length)
       fail(name, where, "item count " + std::to_string(e.itemCount) + " differs from the length " + std::to_string(e.length));
+    // Before its bytes are hashed or copied.
+    if (expectedKind == kMetadata && e.length > kMaxMetadataBytes) fail(name, where, metadataSizeFault(e.length));
     if (e.length % unit != 0) fail(name, where, "length " + std::to_string(e.length) + " is not a multiple of " + std::to_string(unit));
     auto section = bytes.subspan(e.offset, e.length);
     if (checksum(section) != e.checksum) fail(name, where, "checksum mismatch: the section is corrupt");
@@ -189,9 +294,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 
   auto meta = sections.back();
   out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
-  const auto parsed = nlohmann::json::parse(out.metadataJson, nullptr, /*allow_exceptions=*/false);
-  if (parsed.is_discarded() || !parsed.is_object())
-    fail(name, sectionName(levelCount, depth), "metadata is not a JSON object");
+  if (const std::string fault = metadataFault(out.metadataJson); !fault.empty()) fail(name, sectionName(levelCount, depth), fault);
   for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[l].checksum);
   out.fileBytes = bytes.size();
   out.headerChecksum = header.headerChecksum;
@@ -260,8 +363,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
                                          std::to_string(levels.size()) + " levels");
   if (levels[0].nodes == 0) throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
   if (!transform.isValid()) throw Error(ErrorKind::Usage, path + ": the world transform is not finite or voxel size not positive");
-  const auto meta = nlohmann::json::parse(metadataJson, nullptr, false);
-  if (meta.is_discarded() || !meta.is_object()) throw Error(ErrorKind::Internal, path + ": metadata is not a JSON object");
+  if (const std::string fault = metadataFault(metadataJson); !fault.empty())
+    throw Error(ErrorKind::Internal, path + ": refusing to write metadata the reader would refuse: " + fault);
 
   FileHeader header{};
   std::memcpy(header.magic, kMagic, sizeof kMagic);

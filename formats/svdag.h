@@ -8,6 +8,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/dag.h"
@@ -26,6 +27,12 @@ struct SvdagContents {
   // every section's: the identity of the whole file's content.
   uint64_t headerChecksum = 0;
 };
+
+// Empty when `text` may be a .svdag's metadata (docs/format.md, section 6):
+// UTF-8 without NUL, one JSON object with only whitespace after it, within
+// the size, depth and item limits of svdag_layout.h; otherwise the fault.
+// The reader and the writer both hold the metadata to it.
+std::string metadataFault(std::string_view text);
 
 // Validates `bytes` as a .svdag file; `name` is used in error messages.
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name);

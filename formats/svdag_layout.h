@@ -52,4 +52,12 @@ static_assert(offsetof(SectionEntry, checksum) == 32);
 inline constexpr uint64_t kTableOffset = sizeof(FileHeader);
 inline constexpr uint64_t kSectionAlignment = 8;
 
+// Bounds on the metadata section (docs/format.md, section 6): whoever reads
+// the JSON holds it in memory and walks it recursively, so a file may not
+// make that large, deep or numerous. Real metadata is a few hundred bytes,
+// 3 levels and a few dozen values.
+inline constexpr uint64_t kMaxMetadataBytes = uint64_t{4} << 20;
+inline constexpr int kMaxMetadataDepth = 64;                       // nested objects and arrays
+inline constexpr uint64_t kMaxMetadataItems = uint64_t{1} << 18;  // values and keys
+
 }  // namespace svodag::svdag

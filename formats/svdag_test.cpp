@@ -1,6 +1,7 @@
 #include "formats/svdag.h"
 
 #include <gtest/gtest.h>
+#include <xxhash.h>
 
 #include <bit>
 #include <cstring>
@@ -39,6 +40,37 @@ std::string parseError(const std::vector<uint8_t>& bytes) {
 }
 
 const WorldTransform kTransform{{500000.125, 5000000.25, 12.5}, 0.001};
+
+// A file the writer wrote, with its metadata section replaced by `text` and
+// every checksum resealed: what a hostile or broken tool could write.
+std::vector<uint8_t> withMetadata(std::vector<uint8_t> bytes, const std::string& text) {
+  svdag::FileHeader header;
+  std::memcpy(&header, bytes.data(), sizeof header);
+  const size_t at = svdag::kTableOffset + (header.sectionCount - 1) * sizeof(svdag::SectionEntry);
+  svdag::SectionEntry entry;
+  std::memcpy(&entry, bytes.data() + at, sizeof entry);
+  bytes.resize(entry.offset);
+  bytes.insert(bytes.end(), text.begin(), text.end());
+  entry.length = entry.itemCount = text.size();
+  entry.checksum = XXH3_64bits(text.data(), text.size());
+  std::memcpy(bytes.data() + at, &entry, sizeof entry);
+  header.tableChecksum = XXH3_64bits(bytes.data() + svdag::kTableOffset, header.sectionCount * sizeof(svdag::SectionEntry));
+  header.headerChecksum = XXH3_64bits(&header, offsetof(svdag::FileHeader, headerChecksum));
+  std::memcpy(bytes.data(), &header, sizeof header);
+  return bytes;
+}
+
+// A small valid file (depth 5: its metadata is section 4) with `{"a":1}`.
+std::vector<uint8_t> smallFile() {
+  const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(5, 4)));
+  const std::string path = scratch("small.svdag");
+  writeSvdag(path, dag.view(), kTransform, R"({"a":1})");
+  std::vector<uint8_t> bytes = readBytes(path);
+  std::filesystem::remove(path);
+  return bytes;
+}
+
+std::string nested(int depth) { return R"({"a":)" + std::string(depth - 1, '[') + std::string(depth - 1, ']') + "}"; }
 
 }  // namespace
 
@@ -153,6 +185,94 @@ TEST(Svdag, ATinyFileOfAFullGridIsValidButNotDecodedBlindly) {
   EXPECT_EQ(findMinimalityFault(file.contents().dag), "");
   EXPECT_THROW(checkDecodableInMemory(file.contents().dag, path, 16), Error);
   std::filesystem::remove(path);
+}
+
+TEST(Svdag, DeeplyNestedMetadataIsRefusedWithItsSectionNamed) {
+  // JSON nested 200 000 deep: valid JSON, but whoever copies or prints it
+  // recursively runs out of stack (svodag-serve did, on every listing).
+  const std::vector<uint8_t> good = smallFile();
+  const std::string deep = nested(200000);
+  EXPECT_EQ(parseError(withMetadata(good, deep)),
+            "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+  EXPECT_EQ(parseError(withMetadata(good, nested(65))),
+            "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+  EXPECT_EQ(parseError(withMetadata(good, nested(64))), "");
+  // The file on disk: the error names it.
+  const std::string path = scratch("deep.svdag");
+  {
+    const auto bytes = withMetadata(good, deep);
+    std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
+  }
+  try {
+    SvdagFile::open(path);
+    ADD_FAILURE() << "opened";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Format);
+    EXPECT_EQ(std::string(e.what()), path + ": section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+  }
+  std::filesystem::remove(path);
+  // The writer holds itself to the same rules: it never writes what the reader refuses.
+  const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(5, 4)));
+  EXPECT_THROW(writeSvdag(path, dag.view(), kTransform, deep), Error);
+  EXPECT_FALSE(std::filesystem::exists(path));
+}
+
+TEST(Svdag, EveryByteOfTheMetadataIsChecked) {
+  const std::vector<uint8_t> good = smallFile();
+  const std::string where = "test.svdag: section 4 (metadata): ";
+  using namespace std::string_literals;
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      {"{\"tool\":\"x\"}\0junk after the NUL"s, "metadata byte 12 is NUL"},
+      {"{\"tool\":\"x\"}\0"s, "metadata byte 12 is NUL"},
+      {"{\"tool\":\"x\0y\"}"s, "metadata byte 10 is NUL"},
+      {"{\"tool\":\"\xff\"}", "metadata byte 9 is not UTF-8"},
+      {"{\"tool\":\"\xc0\xaf\"}", "metadata byte 9 is not UTF-8"},          // overlong '/'
+      {"{\"tool\":\"\xed\xa0\x80\"}", "metadata byte 9 is not UTF-8"},      // a surrogate
+      {"{\"tool\":\"\xf4\x90\x80\x80\"}", "metadata byte 9 is not UTF-8"},  // above U+10FFFF
+      {"{\"tool\":\"\xe2\x82\"}", "metadata byte 9 is not UTF-8"},          // cut short
+      {"{\"tool\":\"x\"}\xff", "metadata byte 12 is not UTF-8"},
+      {R"({"tool":"x"}{"tool":"y"})", "metadata is not one JSON object: text follows it at byte 12"},
+      {R"({"tool":"x"} junk)", "metadata is not one JSON object: text follows it at byte 13"},
+      {R"({"tool":"x"}})", "metadata is not one JSON object: text follows it at byte 12"},
+      {"\xef\xbb\xbf{\"tool\":\"x\"}", "metadata starts with a byte order mark"},
+      {R"({"tool":"x")", "metadata is not a JSON object: invalid JSON at byte 11"},
+      {R"({"tool":"\ud800"})", "metadata is not a JSON object: invalid JSON at byte 15"},  // a lone surrogate escape
+      {R"(["tool"])", "metadata is not a JSON object (its top-level value is not an object)"},
+      {R"("tool")", "metadata is not a JSON object (its top-level value is not an object)"},
+      {"", "metadata is not a JSON object: the section is empty"},
+  };
+  const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(5, 4)));
+  const std::string path = scratch("refused-metadata.svdag");
+  for (const auto& [text, fault] : refused) {
+    EXPECT_EQ(parseError(withMetadata(good, text)), where + fault) << text;
+    EXPECT_EQ(metadataFault(text), fault) << text;
+    EXPECT_THROW(writeSvdag(path, dag.view(), kTransform, text), Error) << text;
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
+  for (const std::string text : {"{\"tool\":\"x\"}\n", " {} ", "{\"caf\xc3\xa9\":\"\xf0\x9f\x98\x80 \xe2\x82\xac\"}", R"({"a":"\u00e9\ud83d\ude00"})"})
+    EXPECT_EQ(parseError(withMetadata(good, text)), "") << text;
+}
+
+TEST(Svdag, MetadataSizeAndItemCountAreBounded) {
+  const std::vector<uint8_t> good = smallFile();
+  const std::string where = "test.svdag: section 4 (metadata): ";
+  // One string up to the byte limit, then one byte more.
+  std::string large = R"({"a":")" + std::string(svdag::kMaxMetadataBytes - 8, 'x') + R"("})";
+  EXPECT_EQ(parseError(withMetadata(good, large)), "");
+  large.insert(6, "x");
+  EXPECT_EQ(parseError(withMetadata(good, large)), where + "metadata of 4194305 bytes is larger than the limit of 4194304");
+  // Values and keys: the object, its key "a", the array and its elements.
+  auto array = [](uint64_t elements) {
+    std::string text = R"({"a":[)";
+    for (uint64_t i = 0; i < elements; ++i) text += i ? ",0" : "0";
+    return text + "]}";
+  };
+  EXPECT_EQ(parseError(withMetadata(good, array(svdag::kMaxMetadataItems - 3))), "");
+  EXPECT_EQ(parseError(withMetadata(good, array(svdag::kMaxMetadataItems - 2))),
+            where + "metadata holds more than 262144 values and keys");
+  std::string keys = "{";
+  for (uint64_t i = 0; i < svdag::kMaxMetadataItems / 2; ++i) keys += (i ? ",\"" : "\"") + std::to_string(i) + "\":0";
+  EXPECT_EQ(parseError(withMetadata(good, keys + "}")), where + "metadata holds more than 262144 values and keys");
 }
 
 }  // namespace svodag

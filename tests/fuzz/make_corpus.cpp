@@ -414,14 +414,25 @@ int main(int argc, char** argv) {
     sealSection(b, meta);
     add("bad-metadata-json-array.svdag", b, "(metadata): metadata is not a JSON object");
   }
-  {
-    // The metadata section is empty: not a JSON document at all.
+  // The valid file with other metadata, of any length.
+  auto withMetadata = [&](const std::string& text) {
     std::vector<Bytes> sections = sectionsOf(valid);
     std::vector<uint64_t> counts = itemCountsOf(valid);
-    sections[meta].clear();
-    counts[meta] = 0;
-    add("bad-metadata-empty.svdag", assemble(headerOf(valid), counts, sections), "metadata is not a JSON object");
-  }
+    sections[meta].assign(text.begin(), text.end());
+    counts[meta] = text.size();
+    return assemble(headerOf(valid), counts, sections);
+  };
+  // The metadata section is empty: not a JSON document at all.
+  add("bad-metadata-empty.svdag", withMetadata(""), "metadata is not a JSON object");
+  // Valid JSON nested 100 000 deep: copied or printed recursively it overflows
+  // a thread's stack (svodag-serve's, once; tests/serve_hostile_dag_test.sh).
+  add("bad-metadata-deep.svdag", withMetadata(R"({"a":)" + std::string(100000, '[') + std::string(100000, ']') + "}"),
+      "(metadata): metadata is nested deeper than 64 objects and arrays");
+  // Every byte counts: after a NUL, in strings, after the object.
+  add("bad-metadata-nul.svdag", withMetadata(std::string(R"({"tool":"x"})") + '\0' + "junk"), "(metadata): metadata byte 12 is NUL");
+  add("bad-metadata-not-utf8.svdag", withMetadata("{\"tool\":\"\xc0\xaf\"}"), "(metadata): metadata byte 9 is not UTF-8");
+  add("bad-metadata-two-values.svdag", withMetadata(R"({"tool":"x"}{"tool":"y"})"),
+      "(metadata): metadata is not one JSON object: text follows it at byte 12");
 
   int failures = 0;
   std::vector<std::string> lines;  // of EXPECTED.tsv, for the files written
