@@ -174,7 +174,7 @@ Scene readScene(const std::string& path) {
 // --- framing -----------------------------------------------------------------
 
 Box framingBox(const Tracer& tracer) {
-  const VoxelBox& b = tracer.bounds();
+  const VoxelBox& b = tracer.occupied();
   if (b.empty()) return {};
   return {{double(b.lo[0]), double(b.lo[1]), double(b.lo[2])}, {double(b.hi[0]), double(b.hi[1]), double(b.hi[2])}};
 }

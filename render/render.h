@@ -87,7 +87,7 @@ struct Image {
   std::vector<float> alpha;   // 1 where a voxel was hit, else 0
 };
 
-// What "fit" frames, in voxels: the tracer's bounds (coarse, never too small).
+// What "fit" frames, in voxels: the box of the set voxels (Tracer::occupied).
 struct Box {
   Vec3 lo{0, 0, 0}, hi{0, 0, 0};
 };

@@ -192,6 +192,7 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     }
     uint64_t bytes() const override { return inner.bytes(); }
     const VoxelBox& bounds() const override { return inner.bounds(); }
+    const VoxelBox& occupied() const override { return inner.occupied(); }
   };
   std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
   addScatteredVoxels(solids, 11, 200);
@@ -411,6 +412,33 @@ TEST(Render, ScenesAreReadKeyByKey) {
   EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
             "scene.json: camera.up[2]: expected a number");
   EXPECT_NE(error(R"({"dag": "a.svdag",)").find("scene.json: not JSON: byte"), std::string::npos);
+}
+
+TEST(Render, AFitCameraFramesOneBrickAlikeAtEveryDepth) {
+  // One full 4^3 brick off the grid's centre: the fit camera frames the
+  // voxels, not cubes of 1/128 of the grid (which left it a few pixels at
+  // depth 12 and none from depth 16 on).
+  std::vector<uint64_t> hits;
+  for (const int depth : {8, 12, 16, 20}) {
+    const int64_t quarter = int64_t{1} << (depth - 2);
+    const Solid brick{{quarter + 4, 2 * quarter + 8, 12}, {quarter + 8, 2 * quarter + 12, 16}};
+    const Dag dag = dagOf(depth, {brick});
+    const auto tracer = makeDagTracer(dag.view());
+    EXPECT_EQ(tracer->occupied().lo, brick.lo) << depth;
+    EXPECT_EQ(tracer->occupied().hi, brick.hi) << depth;
+    Scene scene;
+    scene.width = scene.height = 64;
+    RenderStats stats;
+    const Image image = render(*tracer, WorldTransform{}, scene, &stats);
+    EXPECT_EQ(uint64_t(std::count(image.alpha.begin(), image.alpha.end(), 1.0f)), stats.hits) << depth;
+    hits.push_back(stats.hits);
+  }
+  // The brick fills about a third of the picture at every depth; the views
+  // differ only in rounding (the same geometry, moved).
+  for (size_t i = 0; i < hits.size(); ++i) {
+    EXPECT_GT(hits[i], 64u * 64u / 4) << "depth " << 8 + 4 * i;
+    EXPECT_NEAR(double(hits[i]), double(hits[0]), 0.01 * double(hits[0])) << "depth " << 8 + 4 * i;
+  }
 }
 
 TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {

@@ -343,6 +343,45 @@ VoxelBox boundsOf(const Tree& tree) {
   return box;
 }
 
+// The least coordinate along `axis` of a set voxel (high: one past the
+// greatest). Level by level it keeps the distinct nodes of the outermost
+// slab that holds voxels: their children on the slab's outer half if any has
+// one there, else on its inner half. No node is visited twice, so it costs
+// at most the tree's nodes, and mostly the few along one face.
+template <class Tree>
+int64_t extremeAlong(const Tree& tree, int axis, bool high) {
+  using Ref = typename Tree::Ref;
+  constexpr uint32_t kLowerHalf[3] = {0x55, 0x33, 0x0f};  // octants with the axis's bit clear
+  const uint32_t outer = high ? ~kLowerHalf[axis] & 0xff : kLowerHalf[axis];
+  std::vector<Ref> nodes = {tree.root()}, next;
+  int64_t at = 0;  // the slab's index along the axis, in cubes of this level's children
+  for (int level = 0; level < tree.depth(); ++level) {
+    bool outerHalf = false;
+    for (const Ref node : nodes) outerHalf |= (tree.mask(level, node) & outer) != 0;
+    const uint32_t half = outerHalf ? outer : ~outer & 0xff;
+    at = 2 * at + (half == kLowerHalf[axis] ? 0 : 1);
+    if (level + 1 == tree.depth()) break;  // the children are voxels
+    next.clear();
+    for (const Ref node : nodes) {
+      const uint32_t mask = tree.mask(level, node);
+      for (int octant = 0; octant < 8; ++octant)
+        if ((mask & half) >> octant & 1) next.push_back(tree.child(level, node, mask, octant));
+    }
+    std::sort(next.begin(), next.end());
+    next.erase(std::unique(next.begin(), next.end()), next.end());
+    std::swap(nodes, next);
+  }
+  return high ? at + 1 : at;
+}
+
+template <class Tree>
+VoxelBox occupiedBoxOf(const Tree& tree) {
+  if (tree.empty()) return {};
+  VoxelBox box;
+  for (int a = 0; a < 3; ++a) box.lo[a] = extremeAlong(tree, a, false), box.hi[a] = extremeAlong(tree, a, true);
+  return box;
+}
+
 VoxelBox wholeGrid(int depth) {
   const int64_t size = int64_t{1} << depth;
   return {{0, 0, 0}, {size, size, size}};
@@ -353,7 +392,7 @@ template <class Tree>
 class TreeTracer final : public Tracer {
  public:
   TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr, int ways = 0)
-      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), bytes_(bytes), ways_(ways) {
+      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), occupied_(occupiedBoxOf(tree_)), bytes_(bytes), ways_(ways) {
     // Interleaving pays where the walk waits on memory: a structure far
     // larger than the last-level cache (tens of MB). In cache, one walk at
     // a time keeps its state in registers and is faster. The wide walk
@@ -386,6 +425,7 @@ class TreeTracer final : public Tracer {
   }
   uint64_t bytes() const override { return bytes_; }
   const VoxelBox& bounds() const override { return bounds_; }
+  const VoxelBox& occupied() const override { return occupied_; }
 
  private:
   // The tracing layout's exact rays go four at a time through the lanes of
@@ -399,6 +439,7 @@ class TreeTracer final : public Tracer {
   std::shared_ptr<const void> keep_;
   Tree tree_;
   VoxelBox bounds_;
+  VoxelBox occupied_;
   uint64_t bytes_;
   int ways_;  // rays traceMany walks at once
   // AVX2 where the processor has it and no interleave was asked for: beam

@@ -114,7 +114,11 @@ class Tracer {
   }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
+  // What rays are clipped to: cubes of 1/128 of the grid (VoxelBox).
   virtual const VoxelBox& bounds() const = 0;
+  // The smallest box that holds every set voxel, what a fit camera frames
+  // (found in at most the tree's nodes, not its voxels).
+  virtual const VoxelBox& occupied() const = 0;
 };
 
 // InPlace traces the .svdag levels where they lie (memory-mapped: nothing

@@ -12,6 +12,7 @@
 #include <random>
 
 #include "core/error.h"
+#include "core/morton.h"
 #include "core/voxel_set.h"
 #include "pipeline/reduce.h"
 #include "core/svo.h"
@@ -127,6 +128,42 @@ double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels, const 
     if (t0 <= t1) best = std::min(best, t0);
   }
   return best;
+}
+
+TEST(Trace, EveryTracerFindsTheExactBoxOfTheSetVoxels) {
+  // Small clusters anywhere in a 2^9 grid, where the coarse clipping box
+  // (cubes of 4 voxels here) is larger: the box must be exact to the voxel.
+  std::mt19937_64 random(777);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int depth = 9;
+    std::uniform_int_distribution<int64_t> corner(0, (int64_t{1} << depth) - 40), offset(0, 39);
+    const std::array<int64_t, 3> base = {corner(random), corner(random), corner(random)};
+    VoxelBox expected{{INT64_MAX, INT64_MAX, INT64_MAX}, {INT64_MIN, INT64_MIN, INT64_MIN}};
+    std::vector<uint64_t> keys;
+    for (int i = 0, n = 1 + trial % 7 * 5; i < n; ++i) {
+      std::array<int64_t, 3> v;
+      for (int a = 0; a < 3; ++a) v[a] = base[a] + (trial < 5 ? 0 : offset(random));
+      for (int a = 0; a < 3; ++a) expected.lo[a] = std::min(expected.lo[a], v[a]), expected.hi[a] = std::max(expected.hi[a], v[a] + 1);
+      keys.push_back(mortonEncode({uint32_t(v[0]), uint32_t(v[1]), uint32_t(v[2])}));
+    }
+    std::sort(keys.begin(), keys.end());
+    keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+    const Svo svo = buildSvo(voxelSetFromKeys(depth, keys));
+    const Dag dag = reduceToDag(svo);
+    std::vector<std::vector<uint8_t>> encoded = {encodePointerSvo(svo), encodeMaskPointerSvo(svo), encodeBreadthFirstSvo(svo),
+                                                 encodeMaskPointerDag(dag.view())};
+    std::vector<std::unique_ptr<Tracer>> tracers;
+    tracers.push_back(makeDagTracer(dag.view()));
+    tracers.push_back(makeDagTracer(dag.view(), DagLayout::Tracing));
+    tracers.push_back(makeEncodedTracer(Encoding::PointerSvo, encoded[0], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerSvo, encoded[1], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::BreadthFirstSvo, encoded[2], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerDag, encoded[3], depth));
+    for (size_t t = 0; t < tracers.size(); ++t) {
+      EXPECT_EQ(tracers[t]->occupied().lo, expected.lo) << "trial " << trial << " tracer " << t;
+      EXPECT_EQ(tracers[t]->occupied().hi, expected.hi) << "trial " << trial << " tracer " << t;
+    }
+  }
 }
 
 TEST(Trace, AgreesWithBruteForceAndEveryEncodingOnRandomRays) {
