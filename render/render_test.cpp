@@ -5,6 +5,7 @@
 // lists are traced; scene files are checked key by key.
 #include "render/render.h"
 
+#include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -439,6 +440,41 @@ TEST(Render, AFitCameraFramesOneBrickAlikeAtEveryDepth) {
     EXPECT_GT(hits[i], 64u * 64u / 4) << "depth " << 8 + 4 * i;
     EXPECT_NEAR(double(hits[i]), double(hits[0]), 0.01 * double(hits[0])) << "depth " << 8 + 4 * i;
   }
+}
+
+TEST(Render, ExrColourIsPremultipliedByCoverage) {
+  // OpenEXR's colour is premultiplied: where A = 0 it must be 0, or
+  // compositing the picture over a plate adds the background to it.
+  const Dag dag = dagOf(5, {{{8, 8, 8}, {24, 24, 24}}});
+  const auto tracer = makeDagTracer(dag.view());
+  Scene scene;
+  scene.width = scene.height = 32;
+  const Image image = render(*tracer, WorldTransform{}, scene);
+  const auto dir = std::filesystem::temp_directory_path() / ("svodag-exr-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "a.exr").string();
+  writeImage(image, path);
+  auto in = OIIO::ImageInput::open(path);
+  ASSERT_TRUE(in) << OIIO::geterror();
+  const OIIO::ImageSpec& spec = in->spec();
+  ASSERT_EQ(spec.nchannels, 8);
+  EXPECT_EQ(spec.alpha_channel, 3);
+  std::vector<float> channels(size_t(spec.width) * size_t(spec.height) * 8);
+  ASSERT_TRUE(in->read_image(0, 0, 0, 8, OIIO::TypeDesc::FLOAT, channels.data())) << in->geterror();
+  in->close();
+  std::filesystem::remove_all(dir);
+  size_t covered = 0, empty = 0;
+  for (size_t p = 0; p < size_t(image.width) * size_t(image.height); ++p) {
+    const float* c = &channels[p * 8];
+    ASSERT_EQ(c[3], image.alpha[p]) << p;
+    for (int k = 0; k < 3; ++k) ASSERT_EQ(c[k], image.rgb[p * 3 + k] * image.alpha[p]) << "pixel " << p << " channel " << k;
+    (image.alpha[p] == 1 ? covered : empty) += 1;
+    if (image.alpha[p] == 0) {
+      EXPECT_GT(image.rgb[p * 3], 0.0f) << "the PNG's background is kept in the Image";
+    }
+  }
+  EXPECT_GT(covered, 0u);
+  EXPECT_GT(empty, 0u);
 }
 
 TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {

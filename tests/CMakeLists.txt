@@ -24,7 +24,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::render svodag::formats nlohmann_json::nlohmann_json
-  ${XXHASH_LIBRARY} GTest::gtest_main)
+  OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
