@@ -61,6 +61,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
+  app.add_option("--max-connections-per-ip", server.maxConnectionsPerIp, "connections at once from one client address (default 32)");
+  app.add_option("--header-timeout", server.headerTimeoutSeconds,
+                 "seconds a request's line and headers may take to arrive, from the connection's opening or the last response (default 10)");
+  app.add_option("--request-timeout", server.requestTimeoutSeconds, "seconds a request's headers and body may take to arrive (default 300)");
+  app.add_flag("--reuse-port", server.reusePort, "share the port with other servers (SO_REUSEPORT: the kernel splits the connections); without it a port in use is an error");
   app.add_option("--threads", server.threads, "HTTP threads (default 2)");
   app.add_option("--max-previews", server.maxPreviewFiles, "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
   app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
@@ -75,6 +80,8 @@ int main(int argc, char** argv) {
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
     server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
+    if (server.headerTimeoutSeconds < 1 || server.requestTimeoutSeconds < server.headerTimeoutSeconds)
+      throw svodag::Error(svodag::ErrorKind::Usage, "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
     runner.root = server.root;
     if (runner.svodagBinary.empty()) runner.svodagBinary = siblingSvodag();
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)

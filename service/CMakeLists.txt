@@ -6,6 +6,7 @@ pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(SQLite3 REQUIRED)
 
 add_library(svodag_service
+  http.cpp
   paths.cpp
   catalog.cpp
   jobs.cpp

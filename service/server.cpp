@@ -1,6 +1,8 @@
 #include "service/server.h"
 
 #include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <fcntl.h>
 #include <microhttpd.h>
 #include <sys/stat.h>
@@ -9,6 +11,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -16,6 +20,8 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <thread>
+#include <unordered_set>
 #include <vector>
 
 #include "core/error.h"
@@ -23,6 +29,7 @@
 #include "render/render.h"
 #include "render/trace.h"
 #include "service/catalog.h"
+#include "service/http.h"
 #include "service/jobs.h"
 #include "service/paths.h"
 
@@ -41,7 +48,6 @@ std::string utc(double unixSeconds, const char* format) {
   std::strftime(text, sizeof text, format, &tm);
   return text;
 }
-std::string httpDate(int64_t unixSeconds) { return utc(double(unixSeconds), "%a, %d %b %Y %H:%M:%S GMT"); }
 std::string isoDate(double unixSeconds) { return unixSeconds <= 0 ? "" : utc(unixSeconds, "%Y-%m-%dT%H:%M:%SZ"); }
 
 // What a request needs between the calls libmicrohttpd makes for it.
@@ -61,6 +67,13 @@ struct Request {
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
   }
+};
+
+// What the watchdog knows of an open connection (its socket context).
+struct Connection {
+  int fd = -1;
+  std::chrono::steady_clock::time_point deadline;  // the current request must have arrived by then
+  bool answering = false;                          // arrived: only the idle timeout applies
 };
 
 // One part of a multipart/byteranges body: literal text, or a range of the file.
@@ -97,70 +110,6 @@ ssize_t readMultipart(void* cls, uint64_t pos, char* buf, size_t max) {
 }
 
 void freeMultipart(void* cls) { delete static_cast<MultipartBody*>(cls); }
-
-struct ByteRange {
-  uint64_t first = 0, last = 0;  // inclusive
-};
-
-// RFC 9110 ranges of a `size`-byte file: nullopt when malformed; empty when
-// none is satisfiable.
-std::optional<std::vector<ByteRange>> parseRanges(const std::string& header, uint64_t size, std::string& why) {
-  if (header.rfind("bytes=", 0) != 0) return why = "Range must be bytes=...", std::nullopt;
-  std::vector<ByteRange> out;
-  size_t count = 0;
-  std::string rest = header.substr(6);
-  size_t start = 0;
-  while (start <= rest.size()) {
-    size_t comma = rest.find(',', start);
-    std::string part = rest.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
-    part.erase(0, part.find_first_not_of(" \t"));
-    part.erase(part.find_last_not_of(" \t") + 1);
-    if (++count > 64) return why = "more than 64 ranges", std::nullopt;
-    const size_t dash = part.find('-');
-    if (part.empty() || dash == std::string::npos) return why = "malformed range \"" + part + "\"", std::nullopt;
-    const std::string a = part.substr(0, dash), b = part.substr(dash + 1);
-    auto number = [&](const std::string& s, uint64_t& v) {
-      if (s.empty() || s.size() > 19 || s.find_first_not_of("0123456789") != std::string::npos) return false;
-      v = std::stoull(s);
-      return true;
-    };
-    uint64_t first = 0, last = 0;
-    if (a.empty()) {  // suffix: the last b bytes
-      if (!number(b, last)) return why = "malformed range \"" + part + "\"", std::nullopt;
-      if (last > 0 && size > 0) out.push_back({size - std::min(last, size), size - 1});
-    } else {
-      if (!number(a, first) || (!b.empty() && !number(b, last))) return why = "malformed range \"" + part + "\"", std::nullopt;
-      if (b.empty()) last = size - 1;
-      if (!b.empty() && last < first) return why = "range \"" + part + "\" ends before it starts", std::nullopt;
-      if (first < size) out.push_back({first, std::min(last, size - 1)});
-    }
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  // Overlapping or touching ranges are sent once (RFC 9110 allows it): a
-  // request cannot ask for more bytes than the file has.
-  std::vector<ByteRange> sorted = out;
-  std::sort(sorted.begin(), sorted.end(), [](const ByteRange& a, const ByteRange& b) { return a.first < b.first; });
-  bool overlap = false;
-  for (size_t i = 1; i < sorted.size(); ++i) overlap = overlap || sorted[i].first <= sorted[i - 1].last + 1;
-  if (!overlap) return out;
-  std::vector<ByteRange> merged;
-  for (const ByteRange& r : sorted) {
-    if (!merged.empty() && r.first <= merged.back().last + 1) merged.back().last = std::max(merged.back().last, r.last);
-    else merged.push_back(r);
-  }
-  return merged;
-}
-
-bool etagMatches(const char* header, const std::string& etag) {
-  if (!header) return false;
-  const std::string h = header;
-  if (h.find('*') != std::string::npos) return true;
-  // A list of (possibly weak) tags.
-  size_t at = 0;
-  while ((at = h.find(etag, at)) != std::string::npos) return true;
-  return false;
-}
 
 // Decodes %XX in place except %00 (left as it is, so a NUL can never cut a
 // name short: the name then holds '%' and is refused).
@@ -204,8 +153,29 @@ struct Server::State {
   std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
   std::atomic<uint64_t> bytesSent{0};
   std::mutex previewMutex;  // one preview rendered at a time
+  // Open connections, for the watchdog that closes those whose request
+  // takes longer than the header or request timeout to arrive.
+  std::mutex connectionsMutex;
+  std::unordered_set<Connection*> connections;
+  std::condition_variable stopWatchdog;
+  bool stopping = false;
+  std::thread watchdog;
 
   State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j) {}
+
+  // Clients never see where the server keeps its files: the root and the
+  // inputs folder are cut from every error text (what is left is the name
+  // under them, as the client gave it).
+  std::string withoutServerPaths(std::string text) const {
+    std::vector<std::string> folders = {config.root, config.inputs};
+    std::sort(folders.begin(), folders.end(), [](const std::string& a, const std::string& b) { return a.size() > b.size(); });
+    for (const std::string& folder : folders) {
+      if (folder.empty()) continue;
+      for (size_t at; (at = text.find(folder + "/")) != std::string::npos;) text.erase(at, folder.size() + 1);
+      for (size_t at; (at = text.find(folder)) != std::string::npos;) text.replace(at, folder.size(), ".");
+    }
+    return text;
+  }
 
   // --- responses ---------------------------------------------------------------
 
@@ -218,6 +188,7 @@ struct Server::State {
 
   MHD_Result send(MHD_Connection* c, Request& req, unsigned status, MHD_Response* r, uint64_t bodyBytes) {
     addCommonHeaders(r);
+    enter(connectionOf(c), Phase::Answering);
     req.status = status;
     req.bytesPlanned = bodyBytes;
     const MHD_Result result = MHD_queue_response(c, status, r);
@@ -240,7 +211,7 @@ struct Server::State {
   }
 
   MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message, Headers headers = {}) {
-    return sendJson(c, req, status, Json{{"error", message}, {"status", status}}, headers);
+    return sendJson(c, req, status, Json{{"error", withoutServerPaths(message)}, {"status", status}}, headers);
   }
 
   // --- routes ------------------------------------------------------------------
@@ -250,7 +221,7 @@ struct Server::State {
       req.route = "OPTIONS";
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       MHD_add_response_header(r, "Access-Control-Allow-Methods", "GET, HEAD, POST, DELETE, OPTIONS");
-      MHD_add_response_header(r, "Access-Control-Allow-Headers", "Authorization, Content-Type, Range, If-None-Match, If-Range");
+      MHD_add_response_header(r, "Access-Control-Allow-Headers", "Authorization, Content-Type, Range, If-None-Match, If-Modified-Since, If-Range");
       MHD_add_response_header(r, "Access-Control-Max-Age", "86400");
       return send(c, req, MHD_HTTP_NO_CONTENT, r, 0);
     }
@@ -322,12 +293,11 @@ struct Server::State {
     if (url.rfind("/v1/builds/", 0) == 0) {
       req.route = "/v1/builds/{id}";
       if (!only({"GET", "HEAD", "DELETE"})) return notAllowed("GET, HEAD, DELETE");
+      // The method, then the token, then the id (RFC 9110's order: 405, 401, 400).
+      if (method == "DELETE" && !authorized(c)) return unauthorized(c, req);
       const std::string id = url.substr(11);
       if (!isValidId(id)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid build id");
-      if (method == "DELETE") {
-        if (!authorized(c)) return unauthorized(c, req);
-        if (!jobs.cancel(id)) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
-      }
+      if (method == "DELETE" && !jobs.cancel(id)) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
       const auto job = jobs.status(id);
       if (!job) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
       return sendJson(c, req, MHD_HTTP_OK, jobJson(*job));
@@ -335,7 +305,7 @@ struct Server::State {
     return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
   }
 
-  static Json jobJson(const JobStatus& j) {
+  Json jobJson(const JobStatus& j) const {
     Json out = {{"id", j.id},
                 {"state", jobStateName(j.state)},
                 {"input", j.request.inputName},
@@ -351,7 +321,13 @@ struct Server::State {
       out["percent"] = j.percent ? Json(*j.percent) : Json(nullptr);
       out["eta_s"] = j.etaSeconds ? Json(*j.etaSeconds) : Json(nullptr);
     }
-    if (!j.error.empty()) out["error"] = j.error;
+    if (!j.error.empty()) {
+      // The build names its input by the server's path: the client's name instead.
+      std::string error = j.error;
+      if (!j.request.inputPath.empty())
+        for (size_t at; (at = error.find(j.request.inputPath)) != std::string::npos;) error.replace(at, j.request.inputPath.size(), j.request.inputName);
+      out["error"] = withoutServerPaths(error);
+    }
     if (j.state == JobState::Done) out["dag"] = "/v1/dags/" + j.id;
     return out;
   }
@@ -379,21 +355,25 @@ struct Server::State {
     const int held = dag.file->fd;
     auto ownDescriptor = [&] { return ::fcntl(held, F_DUPFD_CLOEXEC, 0); };
     const std::string etag = "\"" + dag.checksum + "\"";
-    const std::string lastModified = httpDate(dag.mtimeNs / 1000000000);
+    const int64_t modified = dag.mtimeNs / 1000000000;
+    const std::string lastModified = http::formatHttpDate(modified);
     auto headers = [&](MHD_Response* r) {
       MHD_add_response_header(r, "ETag", etag.c_str());
       MHD_add_response_header(r, "Last-Modified", lastModified.c_str());
       MHD_add_response_header(r, "Cache-Control", "public, no-cache");  // cache, but revalidate: ids can be rebuilt
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
-    if (etagMatches(MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match"), etag)) {
+    // RFC 9110 §13.2.2: If-None-Match, else If-Modified-Since; then If-Range.
+    const char* noneMatch = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match");
+    const char* modifiedSince = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Modified-Since");
+    if (noneMatch ? http::noneMatchHits(noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       headers(r);
       return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);
     }
     const char* range = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Range");
     const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
-    if (range && ifRange && std::string(ifRange) != etag) range = nullptr;  // changed since: the whole file
+    if (range && ifRange && !http::ifRangeHolds(ifRange, etag, modified)) range = nullptr;  // changed since: the whole file
     if (range && std::string(range).find('=') != std::string::npos && std::string(range).rfind("bytes=", 0) != 0)
       range = nullptr;  // a range unit this server does not know: ignored (RFC 9110), the whole file
     if (!range) {
@@ -405,14 +385,14 @@ struct Server::State {
       return send(c, req, MHD_HTTP_OK, r, dag.bytes);
     }
     std::string why;
-    const auto ranges = parseRanges(range, dag.bytes, why);
+    const auto ranges = http::parseRanges(range, dag.bytes, why);
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
       return sendError(c, req, status, ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
                        {{"Content-Range", "bytes */" + std::to_string(dag.bytes)}});
     }
     if (ranges->size() == 1) {
-      const ByteRange& b = ranges->front();
+      const http::ByteRange& b = ranges->front();
       const uint64_t length = b.last - b.first + 1;
       MHD_Response* r = nullptr;
       if (length <= kSmallBody) {
@@ -445,7 +425,7 @@ struct Server::State {
     }
     const std::string boundary = "svodag-" + dag.checksum;
     uint64_t total = 0;
-    for (const ByteRange& b : *ranges) {
+    for (const http::ByteRange& b : *ranges) {
       body->segments.push_back({"\r\n--" + boundary + "\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes " +
                                 std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes) + "\r\n\r\n"});
       body->segments.push_back({"", b.first, b.last - b.first + 1});
@@ -732,15 +712,89 @@ struct Server::State {
 
   // --- libmicrohttpd's callbacks -------------------------------------------------
 
-  static MHD_Result access(void* cls, MHD_Connection* c, const char* url, const char* method, const char*, const char* uploadData,
+  // The connection's record, or null for one the watchdog does not track.
+  static Connection* connectionOf(MHD_Connection* c) {
+    const MHD_ConnectionInfo* info = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+    return info ? static_cast<Connection*>(info->socket_context) : nullptr;
+  }
+
+  enum class Phase { Headers, Body, Answering };
+  // A request's headers are due headerTimeoutSeconds after it may start
+  // (the connection opened or the last response ended), its body
+  // requestTimeoutSeconds after; once it is in, only the idle timeout holds.
+  void enter(Connection* connection, Phase phase) {
+    if (!connection) return;
+    std::lock_guard lock(connectionsMutex);
+    connection->answering = phase == Phase::Answering;
+    if (phase == Phase::Headers) connection->deadline = std::chrono::steady_clock::now() + std::chrono::seconds(config.headerTimeoutSeconds);
+    if (phase == Phase::Body) connection->deadline += std::chrono::seconds(config.requestTimeoutSeconds - config.headerTimeoutSeconds);
+  }
+
+  // Closes the connections whose request is overdue. shutdown(), not
+  // close(): libmicrohttpd sees the end of the stream and frees the
+  // connection itself (its record leaves the set before the socket closes).
+  void watch() {
+    std::unique_lock lock(connectionsMutex);
+    while (!stopWatchdog.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping; })) {
+      const auto now = std::chrono::steady_clock::now();
+      for (Connection* connection : connections)
+        if (!connection->answering && connection->deadline < now) ::shutdown(connection->fd, SHUT_RDWR);
+    }
+  }
+
+  static void notifyConnection(void* cls, MHD_Connection* c, void** socketContext, MHD_ConnectionNotificationCode code) {
+    auto* self = static_cast<State*>(cls);
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+      const MHD_ConnectionInfo* info = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+      if (!info) return;
+      auto* connection = new Connection;
+      connection->fd = info->connect_fd;
+      {
+        std::lock_guard lock(self->connectionsMutex);
+        self->connections.insert(connection);
+      }
+      self->enter(connection, Phase::Headers);
+      *socketContext = connection;
+    } else if (auto* connection = static_cast<Connection*>(*socketContext)) {
+      std::lock_guard lock(self->connectionsMutex);
+      self->connections.erase(connection);
+      delete connection;
+      *socketContext = nullptr;
+    }
+  }
+
+  // The checks libmicrohttpd leaves to the application, before any body
+  // byte is read: a refusal here closes the connection (the framing of what
+  // follows cannot be trusted).
+  std::optional<http::Refusal> refuseMessage(MHD_Connection* c, const char* version) {
+    const MHD_ConnectionInfo* size = MHD_get_connection_info(c, MHD_CONNECTION_INFO_REQUEST_HEADER_SIZE);
+    if (size && size->header_size > config.maxRequestHeaderBytes)
+      return http::Refusal{MHD_HTTP_REQUEST_HEADER_FIELDS_TOO_LARGE,
+                           "the request line and headers exceed " + std::to_string(config.maxRequestHeaderBytes) + " bytes"};
+    http::HeaderList headers;
+    MHD_get_connection_values(
+        c, MHD_HEADER_KIND,
+        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
+          static_cast<http::HeaderList*>(cls)->emplace_back(key, value ? value : "");
+          return MHD_YES;
+        },
+        &headers);
+    return http::checkFraming(headers, version ? version : "");
+  }
+
+  static MHD_Result access(void* cls, MHD_Connection* c, const char* url, const char* method, const char* version, const char* uploadData,
                            size_t* uploadSize, void** context) {
     auto* self = static_cast<State*>(cls);
     auto* req = static_cast<Request*>(*context);
     const std::string m = method;
+    const std::string path = url;
     if (!req) {
       req = new Request;
       *context = req;
-      if (m == "POST" && std::string(url).rfind("/v1/builds", 0) == 0) {
+      self->enter(connectionOf(c), Phase::Body);
+      if (auto refusal = self->refuseMessage(c, version))
+        return self->sendError(c, *req, refusal->status, refusal->message, {{"Connection", "close"}});
+      if (m == "POST" && (path == "/v1/builds" || path == "/v1/builds/")) {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
@@ -776,6 +830,7 @@ struct Server::State {
       ::close(req->uploadFd);
       req->uploadFd = -1;
     }
+    self->enter(connectionOf(c), Phase::Answering);
     try {
       return self->handle(c, url, m, *req);
     } catch (const std::exception& e) {
@@ -783,10 +838,12 @@ struct Server::State {
     }
   }
 
-  static void done(void* cls, MHD_Connection*, void** context, MHD_RequestTerminationCode how) {
+  static void done(void* cls, MHD_Connection* c, void** context, MHD_RequestTerminationCode how) {
+    auto* self = static_cast<State*>(cls);
+    self->enter(connectionOf(c), Phase::Headers);  // the next request's time starts
     auto* req = static_cast<Request*>(*context);
     if (!req) return;
-    static_cast<State*>(cls)->completed(*req, how);
+    self->completed(*req, how);
     if (!req->uploadPath.empty()) {
       std::error_code ignored;
       std::filesystem::remove(req->uploadPath, ignored);  // an upload never handed to a job
@@ -800,25 +857,68 @@ Server::Server(ServerConfig config, Catalog& catalog, JobRunner& jobs)
     : state_(std::make_unique<State>(std::move(config), catalog, jobs)) {}
 
 Server::~Server() {
-  if (state_->daemon) MHD_stop_daemon(state_->daemon);
+  State& s = *state_;
+  if (s.watchdog.joinable()) {
+    {
+      std::lock_guard lock(s.connectionsMutex);
+      s.stopping = true;
+    }
+    s.stopWatchdog.notify_all();
+    s.watchdog.join();
+  }
+  if (s.daemon) MHD_stop_daemon(s.daemon);
+}
+
+// The listening socket, bound here so that a port in use is an error that
+// says so: with SO_REUSEPORT (libmicrohttpd's address reuse) a second server
+// would start and the kernel would split the connections between the two.
+static int listenOn(const ServerConfig& config) {
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(uint16_t(config.port));
+  if (::inet_pton(AF_INET, config.host.c_str(), &address.sin_addr) != 1)
+    throw Error(ErrorKind::Usage, "--host " + config.host + ": not an IPv4 address");
+  const std::string where = config.host + ":" + std::to_string(config.port);
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd < 0) throw Error(ErrorKind::Io, "cannot open a socket: " + std::string(std::strerror(errno)));
+  const int one = 1;
+  // SO_REUSEADDR lets a restarted server bind past its old connections in
+  // TIME_WAIT; on Linux it never lets two servers listen on one port.
+  ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+  if (config.reusePort && ::setsockopt(fd, SOL_SOCKET, SO_REUSEPORT, &one, sizeof one) != 0) {
+    const int e = errno;
+    ::close(fd);
+    throw Error(ErrorKind::Io, "--reuse-port: " + std::string(std::strerror(e)));
+  }
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 || ::listen(fd, SOMAXCONN) != 0) {
+    const int e = errno;
+    ::close(fd);
+    if (e == EADDRINUSE)
+      throw Error(ErrorKind::Io, "cannot listen on " + where + ": address in use (another server listens there; --reuse-port shares the port on purpose)");
+    throw Error(ErrorKind::Io, "cannot listen on " + where + ": " + std::strerror(e));
+  }
+  return fd;
 }
 
 void Server::start() {
   State& s = *state_;
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_port = htons(uint16_t(s.config.port));
-  if (::inet_pton(AF_INET, s.config.host.c_str(), &address.sin_addr) != 1)
-    throw Error(ErrorKind::Usage, "--host " + s.config.host + ": not an IPv4 address");
+  const int fd = listenOn(s.config);
   s.daemon = MHD_start_daemon(
-      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, uint16_t(s.config.port), nullptr, nullptr, &State::access, &s,
-      MHD_OPTION_SOCK_ADDR, reinterpret_cast<sockaddr*>(&address), MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)),
-      MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections), MHD_OPTION_CONNECTION_TIMEOUT, unsigned(s.config.timeoutSeconds),
-      MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(s.config.maxRequestHeaderBytes + 16384), MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s,
-      MHD_OPTION_UNESCAPE_CALLBACK, &unescape, nullptr, MHD_OPTION_LISTENING_ADDRESS_REUSE, 1u, MHD_OPTION_END);
-  if (!s.daemon) throw Error(ErrorKind::Io, "cannot listen on " + s.config.host + ":" + std::to_string(s.config.port));
+      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, 0, nullptr, nullptr, &State::access, &s, MHD_OPTION_LISTEN_SOCKET, fd,
+      MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)), MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections),
+      MHD_OPTION_PER_IP_CONNECTION_LIMIT, unsigned(std::max(1, s.config.maxConnectionsPerIp)), MHD_OPTION_CONNECTION_TIMEOUT,
+      unsigned(s.config.timeoutSeconds),
+      // Room for the request's headers and the response's; past the limit
+      // refuseMessage says 431, far past it libmicrohttpd does.
+      MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(2 * s.config.maxRequestHeaderBytes + 16384), MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s,
+      MHD_OPTION_NOTIFY_CONNECTION, &State::notifyConnection, &s, MHD_OPTION_UNESCAPE_CALLBACK, &unescape, nullptr, MHD_OPTION_END);
+  if (!s.daemon) {
+    ::close(fd);
+    throw Error(ErrorKind::Io, "cannot serve on " + s.config.host + ":" + std::to_string(s.config.port));
+  }
   const MHD_DaemonInfo* info = MHD_get_daemon_info(s.daemon, MHD_DAEMON_INFO_BIND_PORT);
   s.port = info ? int(info->port) : s.config.port;
+  s.watchdog = std::thread([&s] { s.watch(); });
 }
 
 int Server::port() const { return state_->port; }

@@ -18,9 +18,17 @@ struct ServerConfig {
   int port = 8080;     // 0: any free port (Server::port() says which)
   std::string token;   // bearer token for POST and DELETE; "" : none needed
   uint64_t maxUploadBytes = uint64_t{1} << 30;
+  bool reusePort = false;  // share the port with other processes (SO_REUSEPORT)
   int maxConnections = 1024;
+  int maxConnectionsPerIp = 32;
   int timeoutSeconds = 30;          // a connection idle this long is closed
-  size_t maxRequestHeaderBytes = 16384;
+  // A request's line and headers must arrive within headerTimeoutSeconds,
+  // its body too within requestTimeoutSeconds, counted from the connection's
+  // opening or the previous response's end: a client that trickles bytes
+  // holds a connection for seconds.
+  int headerTimeoutSeconds = 10;
+  int requestTimeoutSeconds = 300;
+  size_t maxRequestHeaderBytes = 16384;  // request line and headers; more: 431
   int threads = 2;
   int maxPreviewPixels = 2048 * 2048;
   // Cached previews kept on disk (ROOT/.svodag-serve/previews); past either
@@ -33,7 +41,7 @@ class Server {
  public:
   Server(ServerConfig config, Catalog& catalog, JobRunner& jobs);
   ~Server();
-  void start();  // throws svodag::Error when the port cannot be bound
+  void start();  // throws svodag::Error when the port cannot be bound (in use: says so)
   int port() const;
 
   struct State;

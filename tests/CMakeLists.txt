@@ -22,8 +22,9 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/http_test.cpp
 )
-target_link_libraries(svodag_tests PRIVATE svodag::pipeline svodag::render svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
+target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::render svodag::formats nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
@@ -34,6 +35,8 @@ add_test(NAME cluster_steps
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME serve_http
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_http_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume

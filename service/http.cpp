@@ -1,0 +1,195 @@
+#include "service/http.h"
+
+#include <algorithm>
+#include <cctype>
+#include <ctime>
+#include <limits>
+
+namespace svodag::service::http {
+
+namespace {
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  return s;
+}
+
+bool equalsIgnoringCase(std::string_view a, std::string_view b) {
+  return a.size() == b.size() &&
+         std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) { return std::tolower((unsigned char)x) == std::tolower((unsigned char)y); });
+}
+
+// The comma-separated elements of a list field, trimmed; empty ones dropped
+// (RFC 9110 §5.6.1).
+std::vector<std::string_view> listElements(std::string_view field) {
+  std::vector<std::string_view> out;
+  while (true) {
+    const size_t comma = field.find(',');
+    const std::string_view element = trim(field.substr(0, comma));
+    if (!element.empty()) out.push_back(element);
+    if (comma == std::string_view::npos) return out;
+    field.remove_prefix(comma + 1);
+  }
+}
+
+// 1*DIGIT, saturating at 2^64-1 (a position that far lies past any file).
+std::optional<uint64_t> digits(std::string_view s) {
+  if (s.empty()) return std::nullopt;
+  uint64_t v = 0;
+  for (const char c : s) {
+    if (c < '0' || c > '9') return std::nullopt;
+    const uint64_t d = uint64_t(c - '0');
+    v = v > (std::numeric_limits<uint64_t>::max() - d) / 10 ? std::numeric_limits<uint64_t>::max() : v * 10 + d;
+  }
+  return v;
+}
+
+struct EntityTag {
+  bool weak = false;
+  std::string_view quoted;  // with its quotes
+};
+
+// 1#entity-tag; nullopt when malformed.
+std::optional<std::vector<EntityTag>> entityTags(std::string_view field) {
+  std::vector<EntityTag> out;
+  field = trim(field);
+  while (!field.empty()) {
+    EntityTag tag;
+    if (field.substr(0, 2) == "W/") tag.weak = true, field.remove_prefix(2);
+    if (field.empty() || field.front() != '"') return std::nullopt;
+    const size_t close = field.find('"', 1);
+    if (close == std::string_view::npos) return std::nullopt;
+    tag.quoted = field.substr(0, close + 1);
+    out.push_back(tag);
+    field = trim(field.substr(close + 1));
+    if (field.empty()) break;
+    if (field.front() != ',') return std::nullopt;
+    field = trim(field.substr(1));
+  }
+  return out;
+}
+
+}  // namespace
+
+std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size, std::string& why) {
+  if (header.substr(0, 6) != "bytes=") return why = "Range must be bytes=...", std::nullopt;
+  const std::vector<std::string_view> parts = listElements(header.substr(6));
+  if (parts.empty()) return why = "Range names no range", std::nullopt;
+  if (parts.size() > 64) return why = "more than 64 ranges", std::nullopt;
+  std::vector<ByteRange> out;
+  for (const std::string_view part : parts) {
+    const size_t dash = part.find('-');
+    const auto malformed = [&] { return why = "malformed range \"" + std::string(part) + "\"", std::nullopt; };
+    if (dash == std::string_view::npos) return malformed();
+    const std::string_view a = part.substr(0, dash), b = part.substr(dash + 1);
+    if (a.empty()) {  // suffix: the last b bytes
+      const auto suffix = digits(b);
+      if (!suffix) return malformed();
+      if (*suffix > 0 && size > 0) out.push_back({size - std::min(*suffix, size), size - 1});
+      continue;
+    }
+    const auto first = digits(a);
+    const auto last = b.empty() ? std::optional<uint64_t>(std::numeric_limits<uint64_t>::max()) : digits(b);
+    if (!first || !last) return malformed();
+    if (*last < *first) return why = "range \"" + std::string(part) + "\" ends before it starts", std::nullopt;
+    if (*first < size) out.push_back({*first, std::min(*last, size - 1)});
+  }
+  // Overlapping or touching ranges are sent once (RFC 9110 allows it): a
+  // request cannot ask for more bytes than the file has.
+  std::vector<ByteRange> sorted = out;
+  std::sort(sorted.begin(), sorted.end(), [](const ByteRange& x, const ByteRange& y) { return x.first < y.first; });
+  bool overlap = false;
+  for (size_t i = 1; i < sorted.size(); ++i) overlap = overlap || sorted[i].first <= sorted[i - 1].last + 1;
+  if (!overlap) return out;
+  std::vector<ByteRange> merged;
+  for (const ByteRange& r : sorted) {
+    if (!merged.empty() && r.first <= merged.back().last + 1) merged.back().last = std::max(merged.back().last, r.last);
+    else merged.push_back(r);
+  }
+  return merged;
+}
+
+std::string formatHttpDate(int64_t unixSeconds) {
+  const time_t t = time_t(unixSeconds);
+  struct tm tm;
+  gmtime_r(&t, &tm);
+  char text[64];
+  std::strftime(text, sizeof text, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+  return text;
+}
+
+std::optional<int64_t> parseHttpDate(std::string_view text) {
+  const std::string s(trim(text));
+  // IMF-fixdate, RFC 850, asctime (strptime in the C locale: English names).
+  for (const char* format : {"%a, %d %b %Y %H:%M:%S GMT", "%A, %d-%b-%y %H:%M:%S GMT", "%a %b %e %H:%M:%S %Y"}) {
+    struct tm tm = {};
+    const char* end = strptime(s.c_str(), format, &tm);
+    if (end && *end == 0) return int64_t(timegm(&tm));
+  }
+  return std::nullopt;
+}
+
+bool noneMatchHits(std::string_view field, std::string_view etag) {
+  if (trim(field) == "*") return true;
+  const auto tags = entityTags(field);
+  if (!tags) return false;
+  const std::string_view opaque = etag.substr(0, 2) == "W/" ? etag.substr(2) : etag;
+  return std::any_of(tags->begin(), tags->end(), [&](const EntityTag& t) { return t.quoted == opaque; });
+}
+
+bool ifRangeHolds(std::string_view field, std::string_view etag, int64_t lastModified) {
+  field = trim(field);
+  if (field.substr(0, 1) == "\"" || field.substr(0, 2) == "W/") {
+    const auto tags = entityTags(field);
+    return tags && tags->size() == 1 && !tags->front().weak && etag.substr(0, 2) != "W/" && tags->front().quoted == etag;
+  }
+  const auto date = parseHttpDate(field);
+  return date && *date == lastModified;
+}
+
+bool notModifiedSince(std::string_view field, int64_t lastModified) {
+  const auto date = parseHttpDate(field);
+  return date && lastModified <= *date;
+}
+
+std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view version) {
+  int hosts = 0;
+  std::vector<std::string_view> lengths, codings;
+  bool transferEncoding = false;
+  for (const auto& [name, value] : headers) {
+    if (equalsIgnoringCase(name, "Host")) ++hosts;
+    if (equalsIgnoringCase(name, "Content-Length")) {
+      const auto values = listElements(value);
+      if (values.empty()) lengths.push_back("");
+      lengths.insert(lengths.end(), values.begin(), values.end());
+    }
+    if (equalsIgnoringCase(name, "Transfer-Encoding")) {
+      transferEncoding = true;
+      const auto values = listElements(value);
+      codings.insert(codings.end(), values.begin(), values.end());
+    }
+  }
+  const bool http11 = version == "HTTP/1.1";
+  if (http11 && hosts == 0) return Refusal{400, "an HTTP/1.1 request needs a Host header"};
+  if (hosts > 1) return Refusal{400, "more than one Host header"};
+  if (transferEncoding) {
+    if (!lengths.empty()) return Refusal{400, "Content-Length together with Transfer-Encoding"};
+    if (!http11) return Refusal{400, "Transfer-Encoding in an HTTP/1.0 request"};
+    for (const std::string_view c : codings) {
+      // A coding may carry parameters (";q=..."): its name is before them.
+      const std::string_view name = trim(c.substr(0, c.find(';')));
+      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding \"" + std::string(name) + "\" is not implemented (only chunked)"};
+    }
+    if (codings.size() != 1) return Refusal{400, codings.empty() ? "an empty Transfer-Encoding" : "chunked applied more than once"};
+    return std::nullopt;
+  }
+  if (lengths.size() > 1) return Refusal{400, "more than one Content-Length"};
+  if (lengths.size() == 1) {
+    const auto n = digits(lengths.front());
+    if (!n || lengths.front().size() > 19) return Refusal{400, "Content-Length \"" + std::string(lengths.front()) + "\" is not a byte count"};
+  }
+  return std::nullopt;
+}
+
+}  // namespace svodag::service::http
