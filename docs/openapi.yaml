@@ -6,8 +6,20 @@ info:
     Serves the Sparse Voxel DAG files under --root and builds new ones from
     meshes under --inputs or uploaded. Reading is public; POST and DELETE
     need `Authorization: Bearer TOKEN` when the server runs with
-    --token-file. Every error is JSON: {"error": "...", "status": N}.
+    --token-file. Every error is JSON: {"error": "...", "status": N}; no
+    error names a file by its path on the server.
     Every response carries `Access-Control-Allow-Origin: *`.
+
+    Any request may also get, before it is routed: 400 for a malformed
+    message (two Content-Lengths, Content-Length with Transfer-Encoding,
+    a Content-Length that is not a number, HTTP/1.1 without Host or with
+    two), 431 when the request line and headers exceed 16 KiB, 501 for a
+    transfer coding other than chunked (these close the connection), and
+    500 when the server fails. A method a path does not take gets 405 with
+    Allow (before any token is asked for); OPTIONS on any path is the CORS
+    preflight (204). A client whose request does not arrive in time
+    (--header-timeout, --request-timeout) or that opens more than
+    --max-connections-per-ip connections is disconnected without an answer.
 servers:
   - url: http://127.0.0.1:8080
 components:
@@ -32,7 +44,7 @@ components:
         voxels: {type: integer}
         created: {type: string, format: date-time, description: the file's modification time}
         source: {description: 'the "sources" of the file''s metadata (input file names and sizes), or null'}
-        checksum: {type: string, description: XXH3-64 of the header (which covers every section), 16 hex digits; the ETag}
+        checksum: {type: string, description: 'XXH3-64 of the header (which covers every section), 16 hex digits; the ETag'}
         url: {type: string}
     Build:
       type: object
@@ -50,8 +62,8 @@ components:
         stage: {type: string, description: 'while running: scan, partition, tiles, merge, write'}
         percent: {type: number, nullable: true, description: of the stage}
         eta_s: {type: number, nullable: true, description: seconds left in the stage}
-        error: {type: string, description: when failed, the build's message (it names the file and the place)}
-        dag: {type: string, description: when done, the URL of the DAG}
+        error: {type: string, description: "when failed, the build's message (it names the file and the place, by the name the client gave)"}
+        dag: {type: string, description: 'when done, the URL of the DAG'}
         url: {type: string}
   responses:
     BadRequest:
@@ -62,6 +74,18 @@ components:
       content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
     Unauthorized:
       description: a bearer token is needed (header WWW-Authenticate)
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    HeadersTooLarge:
+      description: the request line and headers exceed 16 KiB
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    NotImplemented:
+      description: a transfer coding other than chunked
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    ServerError:
+      description: the server failed, or the DAG under the root is not valid (the message says why)
+      content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+    Unavailable:
+      description: busy (out of file descriptors, or another preview being rendered); header Retry-After
       content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
   parameters:
     DagId:
@@ -77,6 +101,10 @@ paths:
         '200':
           description: '{"status": "ok"}'
           content: {application/json: {schema: {type: object}}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /metrics:
     get:
       summary: Prometheus text format
@@ -85,6 +113,10 @@ paths:
         svodag_builds{state}, svodag_build_duration_seconds (histogram).
       responses:
         '200': {description: metrics, content: {text/plain: {schema: {type: string}}}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /v1/dags:
     get:
       summary: the DAGs under --root (valid files only)
@@ -97,39 +129,62 @@ paths:
                 type: object
                 properties:
                   dags: {type: array, items: {$ref: '#/components/schemas/Dag'}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /v1/dags/{id}:
     parameters: [{$ref: '#/components/parameters/DagId'}]
     get:
       summary: the .svdag file
       description: |
-        ETag is the header checksum; If-None-Match gives 304. Range takes one
-        or several byte ranges (at most 64): one gives 206 with Content-Range,
-        several give 206 multipart/byteranges; If-Range with another ETag
-        gives the whole file. Last-Modified, Content-Length, Accept-Ranges and
-        Cache-Control (public, no-cache) come with it. A DAG is served only
-        once it has been validated in full; builds rename whole files into
-        place, so a half-written DAG is never served.
+        ETag is the header checksum; If-None-Match with it (weak comparison)
+        gives 304, and so does If-Modified-Since not before Last-Modified
+        when there is no If-None-Match. Range takes one or several byte
+        ranges (at most 64): one gives 206 with Content-Range, several give
+        206 multipart/byteranges; a position past the end (of any size) is
+        416. If-Range with the ETag (strong) or the Last-Modified date gives
+        the ranges, with anything else the whole file. Last-Modified,
+        Content-Length, Accept-Ranges and Cache-Control (public, no-cache)
+        come with it. A DAG is served only once it has been validated in
+        full; builds rename whole files into place, so a half-written DAG is
+        never served.
       parameters:
         - {name: Range, in: header, schema: {type: string, example: 'bytes=0-4095'}}
         - {name: If-None-Match, in: header, schema: {type: string}}
+        - {name: If-Modified-Since, in: header, schema: {type: string, example: 'Sun, 06 Nov 1994 08:49:37 GMT'}}
         - {name: If-Range, in: header, schema: {type: string}}
       responses:
         '200': {description: the file, content: {application/octet-stream: {}}}
         '206': {description: the ranges asked for, content: {application/octet-stream: {}, multipart/byteranges: {}}}
         '304': {description: not modified}
-        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
         '416':
           description: no range inside the file (Content-Range bytes */SIZE)
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
-        '500':
-          description: the file under the root is not a valid DAG (the message says why)
-          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
     head:
       summary: the headers of GET, no body
+      parameters:
+        - {name: Range, in: header, schema: {type: string, example: 'bytes=0-4095'}}
+        - {name: If-None-Match, in: header, schema: {type: string}}
+        - {name: If-Modified-Since, in: header, schema: {type: string}}
+        - {name: If-Range, in: header, schema: {type: string}}
       responses:
         '200': {description: headers}
-        '404': {$ref: '#/components/responses/NotFound'}
+        '206': {description: the headers of the ranges asked for}
+        '304': {description: not modified}
+        '404': {description: no such DAG}
+        '416': {description: no range inside the file (Content-Range bytes */SIZE)}
+        '503': {description: busy (Retry-After)}
+        '400': {description: 'malformed request or range, invalid id'}
+        '431': {description: the request line and headers exceed 16 KiB}
+        '500': {description: 'the file under the root is not a valid DAG, or the server failed'}
+        '501': {description: a transfer coding other than chunked}
   /v1/dags/{id}/meta:
     parameters: [{$ref: '#/components/parameters/DagId'}]
     get:
@@ -157,12 +212,19 @@ paths:
                         bytes: {type: integer}
                         xxh3: {type: string}
                   metadata: {type: object}
-        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /v1/dags/{id}/preview.png:
     parameters: [{$ref: '#/components/parameters/DagId'}]
     get:
       summary: a picture of the DAG (primary rays, Lambert, framed to fit), cached per DAG checksum and parameters
+      description: |
+        width × height is at most 4194304 pixels (2048²): more is 400. One
+        picture is rendered at a time: a request for another one meanwhile
+        gets 503 with Retry-After.
       parameters:
         - {name: width, in: query, schema: {type: integer, minimum: 1, maximum: 4096, default: 512}}
         - {name: height, in: query, schema: {type: integer, minimum: 1, maximum: 4096, default: 512}}
@@ -170,8 +232,12 @@ paths:
         - {name: elevation, in: query, schema: {type: number, minimum: -90, maximum: 90, default: 20}}
       responses:
         '200': {description: the picture, content: {image/png: {}}}
-        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /v1/builds:
     post:
       summary: start a build
@@ -181,7 +247,8 @@ paths:
         or the mesh itself as the body (any other Content-Type), streamed to
         disk and limited by --max-upload, with the parameters in the query
         string (format is required: ply, obj, stl, off or drc).
-        Unknown parameters are refused.
+        Unknown parameters are refused. The token is checked before the body
+        is read.
       security: [{bearer: []}]
       parameters:
         - {name: format, in: query, schema: {type: string, enum: [ply, obj, stl, off, drc]}}
@@ -212,7 +279,6 @@ paths:
                   id: {type: string}
                   url: {type: string}
                   dag: {type: string, description: where the DAG will be once done}
-        '400': {$ref: '#/components/responses/BadRequest'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
         '413':
@@ -221,19 +287,40 @@ paths:
         '507':
           description: the upload could not be stored
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /v1/builds/{id}:
     parameters:
-      - {name: id, in: path, required: true, schema: {type: string}}
+      - {name: id, in: path, required: true, schema: {type: string, pattern: '^[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}$'}}
     get:
       summary: the build's state
       responses:
         '200': {description: the build, content: {application/json: {schema: {$ref: '#/components/schemas/Build'}}}}
-        '400': {$ref: '#/components/responses/BadRequest'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
+    head:
+      summary: the headers of GET, no body
+      responses:
+        '200': {description: headers}
+        '404': {description: no such build}
+        '400': {description: 'malformed request, invalid id'}
+        '431': {description: the request line and headers exceed 16 KiB}
+        '500': {description: the server failed}
+        '501': {description: a transfer coding other than chunked}
     delete:
       summary: cancel it (a finished build is left as it is)
+      description: The token is checked before the id.
       security: [{bearer: []}]
       responses:
         '200': {description: the build after the request, content: {application/json: {schema: {$ref: '#/components/schemas/Build'}}}}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}

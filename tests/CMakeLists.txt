@@ -37,6 +37,9 @@ add_test(NAME serve_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_http
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_http_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME openapi_conformance
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/openapi_test.sh $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+set_tests_properties(openapi_conformance PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume
