@@ -96,7 +96,7 @@ expect() { # expect STATUS METHOD PATH [curl args...]
   shift
   local got
   got=$(code "$@")
-  [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(cat "$work/body")"
+  [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(head -c 300 "$work/body" | tr -cd "[:print:]")"
 }
 auth=(-H "Authorization: Bearer s3cret-token")
 
