@@ -70,6 +70,11 @@ std::optional<std::vector<EntityTag>> entityTags(std::string_view field) {
   return out;
 }
 
+// A header's value in a message: quoted, and cut short (it may be 16 KiB).
+std::string shown(std::string_view value) {
+  return "\"" + std::string(value.substr(0, 40)) + (value.size() > 40 ? "...\"" : "\"");
+}
+
 }  // namespace
 
 std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size, std::string& why) {
@@ -80,7 +85,7 @@ std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint6
   std::vector<ByteRange> out;
   for (const std::string_view part : parts) {
     const size_t dash = part.find('-');
-    const auto malformed = [&] { return why = "malformed range \"" + std::string(part) + "\"", std::nullopt; };
+    const auto malformed = [&] { return why = "malformed range " + shown(part), std::nullopt; };
     if (dash == std::string_view::npos) return malformed();
     const std::string_view a = part.substr(0, dash), b = part.substr(dash + 1);
     if (a.empty()) {  // suffix: the last b bytes
@@ -92,7 +97,7 @@ std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint6
     const auto first = digits(a);
     const auto last = b.empty() ? std::optional<uint64_t>(std::numeric_limits<uint64_t>::max()) : digits(b);
     if (!first || !last) return malformed();
-    if (*last < *first) return why = "range \"" + std::string(part) + "\" ends before it starts", std::nullopt;
+    if (*last < *first) return why = "range " + shown(part) + " ends before it starts", std::nullopt;
     if (*first < size) out.push_back({*first, std::min(*last, size - 1)});
   }
   // Overlapping or touching ranges are sent once (RFC 9110 allows it): a
@@ -179,7 +184,7 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
     for (const std::string_view c : codings) {
       // A coding may carry parameters (";q=..."): its name is before them.
       const std::string_view name = trim(c.substr(0, c.find(';')));
-      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding \"" + std::string(name) + "\" is not implemented (only chunked)"};
+      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding " + shown(name) + " is not implemented (only chunked)"};
     }
     if (codings.size() != 1) return Refusal{400, codings.empty() ? "an empty Transfer-Encoding" : "chunked applied more than once"};
     return std::nullopt;
@@ -187,7 +192,7 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
   if (lengths.size() > 1) return Refusal{400, "more than one Content-Length"};
   if (lengths.size() == 1) {
     const auto n = digits(lengths.front());
-    if (!n || lengths.front().size() > 19) return Refusal{400, "Content-Length \"" + std::string(lengths.front()) + "\" is not a byte count"};
+    if (!n || lengths.front().size() > 19) return Refusal{400, "Content-Length " + shown(lengths.front()) + " is not a byte count"};
   }
   return std::nullopt;
 }

@@ -116,6 +116,10 @@ TEST(HttpFraming, OneValidContentLength) {
   EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length", "-1"}}), 400u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length", ""}}), 400u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length", "99999999999999999999"}}), 400u);
+  // A refusal quotes the value cut short: the header may be 16 KiB.
+  const auto r = checkFraming({{"Host", "x"}, {"Content-Length", std::string(10000, '7') + "x"}}, "HTTP/1.1");
+  ASSERT_TRUE(r);
+  EXPECT_LT(r->message.size(), 100u) << r->message;
 }
 
 TEST(HttpFraming, TransferCodings) {

@@ -128,6 +128,12 @@ size_t unescape(void*, struct MHD_Connection*, char* s) {
   return size_t(out - s);
 }
 
+// Every `from` in `text` replaced by `to`.
+std::string replaceAll(std::string text, const std::string& from, const std::string& to) {
+  for (size_t at = 0; !from.empty() && (at = text.find(from, at)) != std::string::npos; at += to.size()) text.replace(at, from.size(), to);
+  return text;
+}
+
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
 
@@ -169,11 +175,8 @@ struct Server::State {
   std::string withoutServerPaths(std::string text) const {
     std::vector<std::string> folders = {config.root, config.inputs};
     std::sort(folders.begin(), folders.end(), [](const std::string& a, const std::string& b) { return a.size() > b.size(); });
-    for (const std::string& folder : folders) {
-      if (folder.empty()) continue;
-      for (size_t at; (at = text.find(folder + "/")) != std::string::npos;) text.erase(at, folder.size() + 1);
-      for (size_t at; (at = text.find(folder)) != std::string::npos;) text.replace(at, folder.size(), ".");
-    }
+    for (const std::string& folder : folders)
+      if (!folder.empty()) text = replaceAll(replaceAll(text, folder + "/", ""), folder, ".");
     return text;
   }
 
@@ -323,10 +326,7 @@ struct Server::State {
     }
     if (!j.error.empty()) {
       // The build names its input by the server's path: the client's name instead.
-      std::string error = j.error;
-      if (!j.request.inputPath.empty())
-        for (size_t at; (at = error.find(j.request.inputPath)) != std::string::npos;) error.replace(at, j.request.inputPath.size(), j.request.inputName);
-      out["error"] = withoutServerPaths(error);
+      out["error"] = withoutServerPaths(replaceAll(j.error, j.request.inputPath, j.request.inputName));
     }
     if (j.state == JobState::Done) out["dag"] = "/v1/dags/" + j.id;
     return out;
