@@ -11,7 +11,8 @@ info:
     Every response carries `Access-Control-Allow-Origin: *`.
 
     Any request may also get, before it is routed: 400 for a malformed
-    message (two Content-Lengths, Content-Length with Transfer-Encoding,
+    message (a header name that is not a token, two Content-Lengths,
+    Content-Length with Transfer-Encoding,
     a Content-Length that is not a number, HTTP/1.1 without Host or with
     two), 431 when the request line and headers exceed 16 KiB, 501 for a
     transfer coding other than chunked (these close the connection), and

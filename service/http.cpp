@@ -70,6 +70,14 @@ std::optional<std::vector<EntityTag>> entityTags(std::string_view field) {
   return out;
 }
 
+// A field name is a token (RFC 9110 §5.1): no white space before the colon,
+// where libmicrohttpd would keep "Content-Length " as some other field.
+bool isToken(std::string_view s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) {
+    return std::isalnum((unsigned char)c) || std::string_view("!#$%&'*+-.^_`|~").find(c) != std::string_view::npos;
+  });
+}
+
 // A header's value in a message: quoted, and cut short (it may be 16 KiB).
 std::string shown(std::string_view value) {
   return "\"" + std::string(value.substr(0, 40)) + (value.size() > 40 ? "...\"" : "\"");
@@ -163,6 +171,7 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
   std::vector<std::string_view> lengths, codings;
   bool transferEncoding = false;
   for (const auto& [name, value] : headers) {
+    if (!isToken(name)) return Refusal{400, "the header name " + shown(name) + " is not a token"};
     if (equalsIgnoringCase(name, "Host")) ++hosts;
     if (equalsIgnoringCase(name, "Content-Length")) {
       const auto values = listElements(value);
@@ -175,7 +184,7 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
       codings.insert(codings.end(), values.begin(), values.end());
     }
   }
-  const bool http11 = version == "HTTP/1.1";
+  const bool http11 = version != "HTTP/1.0";  // libmicrohttpd answers 505 to other majors
   if (http11 && hosts == 0) return Refusal{400, "an HTTP/1.1 request needs a Host header"};
   if (hosts > 1) return Refusal{400, "more than one Host header"};
   if (transferEncoding) {

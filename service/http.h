@@ -41,9 +41,10 @@ struct Refusal {
   unsigned status;  // 400 or 501
   std::string message;
 };
-// Message framing and Host (RFC 9112 §3.2, §6): one valid Content-Length,
-// not both it and Transfer-Encoding, no transfer coding but chunked (501),
-// exactly one Host in HTTP/1.1. nullopt: the request may be read.
+// Message framing and Host (RFC 9112 §3.2, §5.1, §6): field names are
+// tokens, one valid Content-Length, not both it and Transfer-Encoding, no
+// transfer coding but chunked (501), exactly one Host in HTTP/1.1 (and
+// later minors). nullopt: the request may be read.
 std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view version);
 
 }  // namespace svodag::service::http

@@ -134,11 +134,22 @@ TEST(HttpFraming, TransferCodings) {
   EXPECT_EQ(refused({{"Transfer-Encoding", "chunked"}}, "HTTP/1.0"), 400u);
 }
 
+TEST(HttpFraming, FieldNamesAreTokens) {
+  // "Content-Length : 5" is not a Content-Length to libmicrohttpd: its body
+  // would be read as the next request.
+  EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length ", "5"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding\t", "chunked"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"X Y", "1"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"", "1"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"X-Custom_Header.1~!", "1"}}), std::nullopt);
+}
+
 TEST(HttpFraming, Host) {
   EXPECT_EQ(refused({}), 400u);
   EXPECT_EQ(refused({{"Host", "a"}, {"host", "b"}}), 400u);
   EXPECT_EQ(refused({{"Host", ""}}), std::nullopt);
   EXPECT_EQ(refused({}, "HTTP/1.0"), std::nullopt);
+  EXPECT_EQ(refused({}, "HTTP/1.2"), 400u);
 }
 
 }  // namespace

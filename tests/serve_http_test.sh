@@ -138,6 +138,12 @@ request length-and-chunked 'POST /v1/builds HTTP/1.1\r\nHost: x\r\nContent-Lengt
 expect_raw length-and-chunked "400 closed"
 request length-text 'GET /healthz HTTP/1.1\r\nHost: x\r\nContent-Length: abc\r\n\r\n'
 expect_refused length-text 400
+# A space before the colon: not a Content-Length to libmicrohttpd, so the
+# body would be read as the next request.
+request spaced-length 'POST /v1/dags HTTP/1.1\r\nHost: x\r\nContent-Length : 5\r\n\r\nhelloGET /healthz HTTP/1.1\r\nHost: x\r\n\r\n'
+expect_raw spaced-length "400 closed"
+request spaced-chunked 'GET /healthz HTTP/1.1\r\nHost: x\r\nTransfer-Encoding : chunked\r\n\r\n0\r\n\r\n'
+expect_raw spaced-chunked "400 closed"
 # A transfer coding the server does not implement: 501, not silence.
 request gzip-chunked 'POST /v1/builds HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip, chunked\r\n\r\n0\r\n\r\n'
 expect_raw gzip-chunked "501 closed"
