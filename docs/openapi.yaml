@@ -12,9 +12,8 @@ info:
 
     Any request may also get, before it is routed: 400 for a malformed
     message (a header name that is not a token, two Content-Lengths,
-    Content-Length with Transfer-Encoding,
-    a Content-Length that is not a number, HTTP/1.1 without Host or with
-    two), 431 when the request line and headers exceed 16 KiB, 501 for a
+    Content-Length with Transfer-Encoding, a Content-Length that is not a
+    number, HTTP/1.1 without Host or with two), 431 when the request line and headers exceed 16 KiB, 501 for a
     transfer coding other than chunked (these close the connection), and
     500 when the server fails. A method a path does not take gets 405 with
     Allow (before any token is asked for); OPTIONS on any path is the CORS
