@@ -24,7 +24,8 @@ mkdir -p "$work/root"
 size=$(stat -c %s "$work/root/bunny.svdag")
 chmod a+rx "$work" "$work/root" && chmod a+r "$work/root/bunny.svdag"  # nginx workers run as another user
 
-"$build/apps/svodag-serve" --root "$work/root" --port 0 --threads 2 >"$work/serve.out" 2>"$work/serve.err" &
+# wrk's 128 connections all come from 127.0.0.1: past the per-address limit.
+"$build/apps/svodag-serve" --root "$work/root" --port 0 --threads 2 --max-connections-per-ip 1024 >"$work/serve.out" 2>"$work/serve.err" &
 serve_pid=$!
 for _ in $(seq 100); do
   port=$(sed -n 's/.*127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
