@@ -7,12 +7,12 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
-#include <climits>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "apps/commands.h"
 #include "core/error.h"
 #include "pipeline/build.h"  // parseByteSize: the sizes svodag build takes
 #include "service/catalog.h"
@@ -34,15 +34,6 @@ std::string readToken(const std::string& path) {
   return token;
 }
 
-// The `svodag` beside this executable (both are built and installed together).
-std::string siblingSvodag() {
-  char self[PATH_MAX];
-  const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  if (n <= 0) return "svodag";
-  self[n] = 0;
-  return (std::filesystem::path(self).parent_path() / "svodag").string();
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -58,6 +49,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-builds", runner.maxRunning, "builds at once, the rest queue (default 1)");
   app.add_option("--build-threads", runner.threadsPerBuild, "--threads of each build (default: one per core)");
   app.add_option("--build-memory", runner.memoryPerBuild, "--memory of each build (default: the build's own)");
+  app.add_option("--build-time-limit", runner.timeLimitSeconds,
+                 "seconds one build may run before it is killed and its job fails (default " +
+                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildTimeLimitSeconds) + "; 0: no limit)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
@@ -83,7 +78,7 @@ int main(int argc, char** argv) {
     if (server.headerTimeoutSeconds < 1 || server.requestTimeoutSeconds < server.headerTimeoutSeconds)
       throw svodag::Error(svodag::ErrorKind::Usage, "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
     runner.root = server.root;
-    if (runner.svodagBinary.empty()) runner.svodagBinary = siblingSvodag();
+    if (runner.svodagBinary.empty()) runner.svodagBinary = svodag::siblingExecutable("svodag");
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
       throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
 

@@ -26,6 +26,7 @@
 
 #include "core/error.h"
 #include "formats/svdag.h"
+#include "render/image_file.h"
 #include "render/render.h"
 #include "render/trace.h"
 #include "service/catalog.h"
@@ -128,12 +129,6 @@ size_t unescape(void*, struct MHD_Connection*, char* s) {
   return size_t(out - s);
 }
 
-// Every `from` in `text` replaced by `to`.
-std::string replaceAll(std::string text, const std::string& from, const std::string& to) {
-  for (size_t at = 0; !from.empty() && (at = text.find(from, at)) != std::string::npos; at += to.size()) text.replace(at, from.size(), to);
-  return text;
-}
-
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
 
@@ -169,17 +164,6 @@ struct Server::State {
 
   State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j) {}
 
-  // Clients never see where the server keeps its files: the root and the
-  // inputs folder are cut from every error text (what is left is the name
-  // under them, as the client gave it).
-  std::string withoutServerPaths(std::string text) const {
-    std::vector<std::string> folders = {config.root, config.inputs};
-    std::sort(folders.begin(), folders.end(), [](const std::string& a, const std::string& b) { return a.size() > b.size(); });
-    for (const std::string& folder : folders)
-      if (!folder.empty()) text = replaceAll(replaceAll(text, folder + "/", ""), folder, ".");
-    return text;
-  }
-
   // --- responses ---------------------------------------------------------------
 
   static void addCommonHeaders(MHD_Response* r) {
@@ -214,7 +198,9 @@ struct Server::State {
   }
 
   MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message, Headers headers = {}) {
-    return sendJson(c, req, status, Json{{"error", withoutServerPaths(message)}, {"status", status}}, headers);
+    // Clients see files named under the root and the inputs, as they name them.
+    const std::string shown = relativeTo(relativeTo(message, config.root), config.inputs);
+    return sendJson(c, req, status, Json{{"error", shown}, {"status", status}}, headers);
   }
 
   // --- routes ------------------------------------------------------------------
@@ -308,7 +294,7 @@ struct Server::State {
     return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
   }
 
-  Json jobJson(const JobStatus& j) const {
+  static Json jobJson(const JobStatus& j) {
     Json out = {{"id", j.id},
                 {"state", jobStateName(j.state)},
                 {"input", j.request.inputName},
@@ -324,10 +310,7 @@ struct Server::State {
       out["percent"] = j.percent ? Json(*j.percent) : Json(nullptr);
       out["eta_s"] = j.etaSeconds ? Json(*j.etaSeconds) : Json(nullptr);
     }
-    if (!j.error.empty()) {
-      // The build names its input by the server's path: the client's name instead.
-      out["error"] = withoutServerPaths(replaceAll(j.error, j.request.inputPath, j.request.inputName));
-    }
+    if (!j.error.empty()) out["error"] = j.error;
     if (j.state == JobState::Done) out["dag"] = "/v1/dags/" + j.id;
     return out;
   }
@@ -520,7 +503,9 @@ struct Server::State {
       if (!std::filesystem::exists(path)) {
         try {
           std::filesystem::create_directories(dir);
-          const SvdagFile file = SvdagFile::open(dag.path);
+          // The descriptor the catalogue opened for this request, validated
+          // again as it is read: never the path, which may lead elsewhere by now.
+          const SvdagFile file = SvdagFile::openDescriptor(dag.file->fd, dag.name);
           const auto tracer = makeDagTracer(file.contents().dag);
           Scene scene;
           scene.width = width, scene.height = height;
@@ -528,12 +513,12 @@ struct Server::State {
           scene.threads = 1;
           writeImage(render(*tracer, file.contents().transform, scene), path);
           prunePreviews(dir, path);
-        } catch (const Error& e) {
+        } catch (const std::exception& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
         }
       }
     }
-    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     struct stat st;
     if (fd < 0 && errno == ENOENT)  // pruned since it was looked for
       return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the preview was just evicted; try again", {{"Retry-After", "1"}});

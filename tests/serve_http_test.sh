@@ -23,7 +23,7 @@ fail() {
 }
 
 root=$work/root
-mkdir -p "$root"
+mkdir -p "$root" "$work/root2"  # root2: a second server's (one server per root)
 "$svodag" build "$mesh" -o "$root/bunny.svdag" --depth 8 2>/dev/null
 echo "s3cret-token" >"$work/token"
 
@@ -104,14 +104,14 @@ start_server
 
 # --- a port in use is an error, unless sharing is asked for ----------------------
 rc=0
-timeout 20 "$serve" --root "$root" --port "$port" >/dev/null 2>"$work/second.err" || rc=$?
+timeout 20 "$serve" --root "$work/root2" --port "$port" >/dev/null 2>"$work/second.err" || rc=$?
 [ $rc -ne 0 ] && [ $rc -ne 124 ] || fail "a second server on port $port started (rc $rc)"
 grep -q "address in use" "$work/second.err" || fail "the second server's error does not say the address is in use: $(cat "$work/second.err")"
 grep -q -- "--reuse-port" "$work/second.err" || fail "the error does not name --reuse-port"
 stop_server
 start_server --reuse-port
 first=$pid
-"$serve" --root "$root" --port "$port" --reuse-port >"$work/second.out" 2>"$work/second.err" &
+"$serve" --root "$work/root2" --port "$port" --reuse-port >"$work/second.out" 2>"$work/second.err" &
 second=$!
 for _ in $(seq 100); do
   grep -q "listening on" "$work/second.out" && break
