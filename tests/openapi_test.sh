@@ -15,18 +15,8 @@ if [ ! -x "$tools/openapi-spec-validator" ] || [ ! -x "$tools/schemathesis" ]; t
   echo "openapi_test: skipped: no openapi-spec-validator or schemathesis in $tools (bash deploy/install-deps.sh installs them)" >&2
   exit 77
 fi
-work=$(mktemp -d)
-pid=
-cleanup() {
-  [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "openapi_test: FAIL: $*" >&2
-  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
-  exit 1
-}
+name=openapi_test
+source "$(dirname "$0")/serve_lib.sh"
 
 "$tools/openapi-spec-validator" "$spec" || fail "docs/openapi.yaml is not a valid OpenAPI document"
 
@@ -34,26 +24,15 @@ mkdir -p "$work/root" "$work/inputs"
 "$(dirname "$serve")/svodag" build "$mesh" -o "$work/root/bunny.svdag" --depth 6 2>/dev/null
 cp "$mesh" "$work/inputs/scan.ply"
 echo "s3cret-token" >"$work/token"
-"$serve" --root "$work/root" --inputs "$work/inputs" --port 0 --token-file "$work/token" --build-threads 1 \
-  >"$work/serve.out" 2>"$work/serve.err" &
-pid=$!
-port=
-for _ in $(seq 100); do
-  port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
-  [ -n "$port" ] && break
-  sleep 0.1
-done
-[ -n "$port" ] || fail "the server did not start"
+start_server --root "$work/root" --inputs "$work/inputs" --token-file "$work/token" --build-threads 1
 
 # Bounded: the fuzzing phase, 10 examples per operation (about 10 s; the
 # coverage phase would take 10-30 s more); the seed makes a failure
 # reproducible.
-(cd "$work" && "$tools/schemathesis" run "$spec" --url "http://127.0.0.1:$port" --checks status_code_conformance \
+(cd "$work" && "$tools/schemathesis" run "$spec" --url "$base" --checks status_code_conformance \
   --phases fuzzing --max-examples 10 --seed 1 --workers 1 --request-timeout 20 --no-color \
   -H "Authorization: Bearer s3cret-token") >"$work/schemathesis.log" 2>&1 ||
   { tail -60 "$work/schemathesis.log" >&2; fail "the server answers statuses docs/openapi.yaml does not document"; }
 grep -E "in [0-9.]+s|generated" "$work/schemathesis.log"
-kill -TERM "$pid"
-wait "$pid" || fail "the server did not stop cleanly"
-pid=
+stop_server
 echo "openapi_test: ok"

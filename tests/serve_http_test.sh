@@ -9,41 +9,15 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-work=$(mktemp -d)
-pid=
-cleanup() {
-  [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "serve_http_test: FAIL: $*" >&2
-  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
-  exit 1
-}
+name=serve_http_test
+source "$(dirname "$0")/serve_lib.sh"
 
 root=$work/root
 mkdir -p "$root" "$work/root2"  # root2: a second server's (one server per root)
 "$svodag" build "$mesh" -o "$root/bunny.svdag" --depth 8 2>/dev/null
 echo "s3cret-token" >"$work/token"
 
-start_server() { # start_server [flags...]: $pid, $port, $base
-  "$serve" --root "$root" --port 0 --token-file "$work/token" --build-threads 1 "$@" >"$work/serve.out" 2>"$work/serve.err" &
-  pid=$!
-  port=
-  for _ in $(seq 100); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
-    [ -n "$port" ] && break
-    sleep 0.1
-  done
-  [ -n "$port" ] || fail "the server did not start"
-  base="http://127.0.0.1:$port"
-}
-stop_server() {
-  kill -TERM "$pid"
-  wait "$pid" || fail "the server did not stop cleanly"
-  pid=
-}
+serve_here() { start_server --root "$root" --token-file "$work/token" --build-threads 1 "$@"; }
 # raw NAME: sends $work/NAME.req as it is and prints what came back: the
 # status of each response, then "closed" if the server closed the
 # connection (a response that never comes ends the read after 10 s: "open").
@@ -84,23 +58,9 @@ expect_refused() { # expect_refused NAME STATUS: that status first, nothing else
   got=$(raw "$1")
   [[ "$got" =~ ^$2( $2)*\ closed$ ]] || fail "$1: got \"$got\", expected $2 and closed"
 }
-code() { # code METHOD PATH [curl args...]: the status; body in $work/body, headers in $work/headers
-  local method=$1 path=$2
-  shift 2
-  rm -f "$work/body" "$work/headers"
-  curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path"
-}
-header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
-expect() { # expect STATUS METHOD PATH [curl args...]
-  local want=$1
-  shift
-  local got
-  got=$(code "$@")
-  [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(head -c 300 "$work/body" | tr -cd "[:print:]")"
-}
 auth=(-H "Authorization: Bearer s3cret-token")
 
-start_server
+serve_here
 
 # --- a port in use is an error, unless sharing is asked for ----------------------
 rc=0
@@ -109,7 +69,7 @@ timeout 20 "$serve" --root "$work/root2" --port "$port" >/dev/null 2>"$work/seco
 grep -q "address in use" "$work/second.err" || fail "the second server's error does not say the address is in use: $(cat "$work/second.err")"
 grep -q -- "--reuse-port" "$work/second.err" || fail "the error does not name --reuse-port"
 stop_server
-start_server --reuse-port
+serve_here --reuse-port
 first=$pid
 "$serve" --root "$work/root2" --port "$port" --reuse-port >"$work/second.out" 2>"$work/second.err" &
 second=$!
@@ -123,7 +83,7 @@ kill -TERM $second
 wait $second || fail "the second server did not stop cleanly"
 pid=$first
 stop_server
-start_server
+serve_here
 
 # --- message framing (RFC 9112 §6.3): refused and closed, nothing pipelined is read ----
 # Two Content-Lengths: the bytes after the first length hold a request that
@@ -234,7 +194,7 @@ done
 
 # --- slow clients: bounded per address and per request ----------------------------------
 stop_server
-start_server --max-connections 8 --max-connections-per-ip 4 --header-timeout 2 --request-timeout 4 --timeout 60
+serve_here --max-connections 8 --max-connections-per-ip 4 --header-timeout 2 --request-timeout 4 --timeout 60
 python3 - "$port" <<'PY' || fail "slow clients kept a legitimate request from being answered"
 import socket, sys, threading, time
 port = int(sys.argv[1])

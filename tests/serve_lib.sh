@@ -1,0 +1,47 @@
+# Sourced by the svodag-serve tests: a work directory removed at exit, fail,
+# a server started in the background and stopped, and curl requests with
+# their status checked. The sourcing script
+# sets `name` (its name in messages) and `serve` (the svodag-serve binary).
+work=$(mktemp -d)
+pid=
+cleanup() {
+  [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+fail() {
+  echo "$name: FAIL: $*" >&2
+  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
+  exit 1
+}
+start_server() { # start_server FLAGS...: sets $pid, $port, $base once it listens
+  "$serve" --port 0 "$@" >"$work/serve.out" 2>"$work/serve.err" &
+  pid=$!
+  port=
+  for _ in $(seq 100); do
+    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
+    [ -n "$port" ] && break
+    sleep 0.1
+  done
+  [ -n "$port" ] || fail "the server did not start"
+  base="http://127.0.0.1:$port"
+}
+stop_server() {
+  kill -TERM "$pid"
+  wait "$pid" || fail "the server did not stop cleanly"
+  pid=
+}
+code() { # code METHOD PATH [curl args...]: the status; body in $work/body, headers in $work/headers
+  local method=$1 path=$2
+  shift 2
+  rm -f "$work/body" "$work/headers"
+  curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path"
+}
+header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
+expect() { # expect STATUS METHOD PATH [curl args...]
+  local want=$1
+  shift
+  local got
+  got=$(code "$@")
+  [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(head -c 300 "$work/body" | tr -cd "[:print:]")"
+}
