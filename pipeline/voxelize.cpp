@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -38,6 +40,28 @@ Fill parseFill(const std::string& name) {
   throw Error(ErrorKind::Usage, "--fill " + name + ": expected surface or solid");
 }
 
+namespace {
+
+void checkVoxelPrecision(const Bounds& bounds, double voxelSize, const std::string& name) {
+  auto text = [](double x) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%.17g", x);
+    return std::string(buffer);
+  };
+  // A subnormal voxel size has fewer than 53 bits: the grid itself would be rounded.
+  if (voxelSize < std::numeric_limits<double>::min())
+    throw Error(ErrorKind::Input, name + ": the voxel size " + text(voxelSize) +
+                                      " is below the smallest normal double (about 2.2e-308); scale the mesh up");
+  double magnitude = 0;
+  for (int a = 0; a < 3; ++a) magnitude = std::max({magnitude, std::abs(bounds.min[a]), std::abs(bounds.max[a])});
+  // Doubles near the coordinates farther apart than a voxel: the voxels would follow the input's rounding.
+  if (magnitude * std::numeric_limits<double>::epsilon() > voxelSize)
+    throw Error(ErrorKind::Input, name + ": the voxel size " + text(voxelSize) + " is finer than the spacing of doubles at the mesh's coordinates (" +
+                                      text(magnitude) + "); move the mesh nearer the origin or use a lower depth");
+}
+
+}  // namespace
+
 WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name) {
   if (depth < kMinDepth || depth > kMaxDepth)
     throw Error(ErrorKind::Usage, "--depth " + std::to_string(depth) + " outside [" + std::to_string(kMinDepth) + ", " +
@@ -48,6 +72,7 @@ WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name)
   const WorldTransform t{bounds.min, extent / double(uint64_t{1} << depth)};
   if (!std::isfinite(extent) || !t.isValid() || !(t.voxelSize > 0))
     throw Error(ErrorKind::Input, name + ": the mesh's extent (" + std::to_string(extent) + ") gives no usable grid");
+  checkVoxelPrecision(bounds, t.voxelSize, name);
   return t;
 }
 
@@ -86,14 +111,47 @@ Decision decide(double value, double error) {
   return value > error ? Decision::In : value < -error ? Decision::Out : Decision::Maybe;
 }
 
+// The exact sign (-1, 0, 1) of the orientation of (p, q, r) in the plane:
+// the double determinant where it clears its error bound, else the exact
+// predicate. An axis-aligned edge (p, q) needs no determinant: its sign is
+// the product of two exact comparisons (faces on grid planes tie there).
+int orientation2d(double px, double py, double qx, double qy, double rx, double ry) {
+  auto sign = [](double x, double y) { return x > y ? 1 : x < y ? -1 : 0; };
+  if (py == qy) return sign(qx, px) * sign(ry, py);
+  if (px == qx) return -sign(qy, py) * sign(rx, px);
+  const double l = (qx - px) * (ry - py), r = (qy - py) * (rx - px);
+  const double det = l - r;
+  if (std::abs(det) > kTolerance * (std::abs(l) + std::abs(r))) return det > 0 ? 1 : -1;
+  return exactOrientation2d(px, py, qx, qy, rx, ry);
+}
+
 // The exact sign of the triangle normal's component along `axis`: the
 // orientation of the triangle projected onto the other two axes.
 int exactNormalSign(const Vec3 v[3], int axis) {
   const int a = (axis + 1) % 3, b = (axis + 2) % 3;
-  const double p = (v[1][a] - v[0][a]) * (v[2][b] - v[0][b]), q = (v[1][b] - v[0][b]) * (v[2][a] - v[0][a]);
-  const double det = p - q;
-  if (std::abs(det) > kTolerance * (std::abs(p) + std::abs(q))) return det > 0 ? 1 : -1;
-  return exactOrientation2d(v[0][a], v[0][b], v[1][a], v[1][b], v[2][a], v[2][b]);
+  return orientation2d(v[0][a], v[0][b], v[1][a], v[1][b], v[2][a], v[2][b]);
+}
+
+// Exact: whether the closed square [pa, pa + 1] x [pb, pb + 1] meets the
+// convex polygon p[0..count) projected onto (a, b), with orientation s != 0
+// there (a segment is the polygon (P, Q), s = 1: the line between its two
+// half-planes). Two convex sets are apart iff an edge normal of one
+// separates them: the square's (the bounding boxes, exact comparisons) or
+// the polygon's (the square's corner furthest inside the edge lies strictly
+// outside it).
+bool polygonTouchesSquare(const Vec3* p, int count, int a, int b, int s, int64_t pa, int64_t pb) {
+  const double x0 = double(pa), x1 = double(pa + 1), y0 = double(pb), y1 = double(pb + 1);
+  double loA = p[0][a], hiA = p[0][a], loB = p[0][b], hiB = p[0][b];
+  for (int i = 1; i < count; ++i)
+    loA = std::min(loA, p[i][a]), hiA = std::max(hiA, p[i][a]), loB = std::min(loB, p[i][b]), hiB = std::max(hiB, p[i][b]);
+  if (hiA < x0 || loA > x1 || hiB < y0 || loB > y1) return false;
+  for (int i = 0; i < count; ++i) {
+    const Vec3 &from = p[i], &to = p[(i + 1) % count];
+    // The inward normal is s * (-(to_b - from_b), to_a - from_a); its signs are exact comparisons.
+    const bool right = s > 0 ? to[b] < from[b] : to[b] > from[b], up = s > 0 ? to[a] > from[a] : to[a] < from[a];
+    if (s * orientation2d(from[a], from[b], to[a], to[b], right ? x1 : x0, up ? y1 : y0) < 0) return false;
+  }
+  return true;
 }
 
 
@@ -263,6 +321,48 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
   return int64_t(k) - (t == k && normalSign > 0 ? 1 : 0);
 }
 
+// A convex polygon: the triangle clipped to a slab, then to a column.
+// Each of the four clipping planes adds at most one vertex.
+struct Polygon {
+  Vec3 p[7];
+  int size = 0;
+};
+
+// The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice).
+// In double: each point it computes lies within a few ulps of the exact one,
+// so slab bounds enlarged by far more than that lose no point of the slab.
+Polygon clipToSlab(const Polygon& in, int axis, double lo, double hi) {
+  Polygon half, out;
+  auto clip = [axis](const Polygon& from, Polygon& to, double bound, double side) {
+    to.size = 0;
+    for (int i = 0; i < from.size; ++i) {
+      const Vec3 &p = from.p[i], &q = from.p[(i + 1) % from.size];
+      const double dp = side * (p[axis] - bound), dq = side * (q[axis] - bound);
+      if (dp >= 0) to.p[to.size++] = p;
+      if ((dp < 0) != (dq < 0)) {
+        const double t = std::clamp((bound - p[axis]) / (q[axis] - p[axis]), 0.0, 1.0);
+        Vec3 x;
+        for (int k = 0; k < 3; ++k) x[k] = p[k] + t * (q[k] - p[k]);
+        x[axis] = bound;
+        to.p[to.size++] = x;
+      }
+    }
+  };
+  clip(in, half, lo, 1.0);
+  clip(half, out, hi, -1.0);
+  return out;
+}
+
+// The cells along `axis` that a polygon computed by clipToSlab may touch,
+// its computed coordinates widened by `margin`.
+void cellsOfPolygon(const Polygon& poly, int axis, double margin, int64_t& first, int64_t& last) {
+  double lo = INFINITY, hi = -INFINITY;
+  for (int i = 0; i < poly.size; ++i) lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
+  constexpr double kBeyondAnyGrid = double(int64_t{1} << (kMaxDepth + 1));  // clamped first: no overflow
+  first = std::max(first, int64_t(std::ceil(std::clamp(lo - margin, -2.0, kBeyondAnyGrid))) - 1);
+  last = std::min(last, int64_t(std::floor(std::clamp(hi + margin, -2.0, kBeyondAnyGrid))));
+}
+
 }  // namespace
 
 Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
@@ -330,6 +430,23 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       if (v[k][longest] < (*p)[longest]) p = &v[k];
       if (v[k][longest] > (*q)[longest]) q = &v[k];
     }
+    // On grid lines and planes the cells need no oracle: a segment with two
+    // coordinates fixed is its own bounding box, so every cell of `loop`
+    // touches it; one in a plane x_f = h (exactly collinear) touches the cells
+    // of `loop` along f whose square in the other two axes it meets.
+    int flatAxes = 0, flat = 0;
+    for (int a = 0; a < 3; ++a)
+      if (lo[a] == hi[a]) ++flatAxes, flat = a;
+    if (flatAxes >= 2) {
+      for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x)
+        for (int64_t y = loop.lo[1]; y <= loop.hi[1]; ++y)
+          for (int64_t z = loop.lo[2]; z <= loop.hi[2]; ++z) bricks_.set(x, y, z);
+      stats_.candidatePairs += uint64_t(loop.hi[0] - loop.lo[0] + 1) * uint64_t(loop.hi[1] - loop.lo[1] + 1) *
+                               uint64_t(loop.hi[2] - loop.lo[2] + 1);
+      return;
+    }
+    const bool inPlane = flatAxes == 1 && sign[0] == 0 && sign[1] == 0 && sign[2] == 0;
+    const Vec3 ends[2] = {*p, *q};
     const Vec3 d = sub(*q, *p);
     int64_t cell[3];
     for (int64_t k = loop.lo[longest]; k <= loop.hi[longest]; ++k) {
@@ -346,9 +463,18 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         hi2[a] = std::min(loop.hi[a], int64_t(std::floor(std::max(x0, x1) + margin)));
       }
       lo2[longest] = hi2[longest] = k;
+      // Each pair sent to the oracle is a candidate too: the report's "N of M decided exactly" has N <= M.
+      if (lo2[0] <= hi2[0] && lo2[1] <= hi2[1] && lo2[2] <= hi2[2])
+        stats_.candidatePairs += uint64_t(hi2[0] - lo2[0] + 1) * uint64_t(hi2[1] - lo2[1] + 1) * uint64_t(hi2[2] - lo2[2] + 1);
       for (cell[0] = lo2[0]; cell[0] <= hi2[0]; ++cell[0])
         for (cell[1] = lo2[1]; cell[1] <= hi2[1]; ++cell[1])
-          for (cell[2] = lo2[2]; cell[2] <= hi2[2]; ++cell[2]) exact(cell);
+          for (cell[2] = lo2[2]; cell[2] <= hi2[2]; ++cell[2]) {
+            if (!inPlane) {
+              exact(cell);
+            } else if (polygonTouchesSquare(ends, 2, (flat + 1) % 3, (flat + 2) % 3, 1, cell[(flat + 1) % 3], cell[(flat + 2) % 3])) {
+              bricks_.set(cell[0], cell[1], cell[2]);
+            }
+          }
     }
     return;
   }
@@ -376,9 +502,32 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   const double farT = std::abs(t0) + std::abs(ga) * farA + std::abs(gb) * farB + 2;
   const double widen = margin * (1 + std::abs(t0) + farA + farB + 2 * farT) +
                        kTolerance * normalError / std::abs(n[c]) * (extent + 1);
+  // A plane exactly on c = v[0][c] (the exact normal lies along c; faces of
+  // boxes, walls, floors): the plane test is exact, touchedCells already gives
+  // the cells along c that touch it (both sides of a grid plane), and the
+  // column's square against the projected triangle decides them all, exactly.
+  const bool onAxisPlane = sign[a] == 0 && sign[b] == 0;
+  // A sliver's computed normal is noise, and the plane bounds its columns'
+  // cells by a wide window: the triangle clipped to the row and then to the
+  // column bounds them instead by what the triangle reaches there (and the
+  // row's columns when the projection onto (a, b) has no exact area).
+  const bool clipToColumns = !exactOnly && !onAxisPlane && (widen > 1 || tests.columnAlways);
+  Polygon whole;
+  double clipMargin = 0;
+  if (clipToColumns) {
+    whole.size = 3;
+    double far = 1;
+    for (int k = 0; k < 3; ++k) {
+      whole.p[k] = v[k];
+      for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
+      far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
+    }
+    clipMargin = 1e-9 * far;  // far above the clipping's rounding (about 1e-15 of `far`)
+  }
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
+  Polygon row;
   uint64_t candidates = 0;  // counted here, added to stats_ once: a member would be stored every column
   for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
     // The columns of this row that the projection onto (a, b) may touch. A
@@ -420,15 +569,33 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
           insideFirst = 1, insideLast = 0;
       }
     }
+    if (clipToColumns) {
+      row = clipToSlab(whole, a, double(pa) - clipMargin, double(pa + 1) + clipMargin);
+      if (row.size == 0) continue;
+      cellsOfPolygon(row, b, clipMargin, pbFirst, pbLast);
+    }
     const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
     for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const bool inside = pb >= insideFirst && pb <= insideLast;
-      const Decision column = exactOnly ? Decision::Maybe : inside ? Decision::In : tests.column(double(pa), double(pb));
+      Decision column = exactOnly ? Decision::Maybe : inside ? Decision::In : tests.column(double(pa), double(pb));
+      if (onAxisPlane) {
+        if (column == Decision::Maybe) column = polygonTouchesSquare(v, 3, a, b, sign[c], pa, pb) ? Decision::In : Decision::Out;
+        if (column == Decision::Out) continue;
+        const uint64_t columnKey = rowKey | spreadBits3(uint64_t(pb)) << b;
+        for (int64_t pc = loop.lo[c]; pc <= loop.hi[c]; ++pc) bricks_.setKey(columnKey | spreadBits3(uint64_t(pc)) << c);
+        candidates += uint64_t(loop.hi[c] - loop.lo[c] + 1);
+        continue;
+      }
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
-      const int64_t first = std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
-      const int64_t last = std::min<int64_t>(loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
+      int64_t first = std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
+      int64_t last = std::min<int64_t>(loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
+      if (clipToColumns && first <= last) {
+        const Polygon piece = clipToSlab(row, b, double(pb) - clipMargin, double(pb + 1) + clipMargin);
+        if (piece.size == 0) continue;
+        cellsOfPolygon(piece, c, clipMargin, first, last);
+      }
       if (first > last) continue;
       cell[a] = pa;
       cell[b] = pb;
@@ -559,10 +726,7 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
       for (int i = 0; i < 3 && inside; ++i) {
         const Vec3& s = *p[i];
         const Vec3& t = *p[(i + 1) % 3];
-        const double l = (t[0] - s[0]) * (cy - s[1]), r = (t[1] - s[1]) * (cx - s[0]);
-        const double det = l - r;
-        const int side = std::abs(det) > kTolerance * (std::abs(l) + std::abs(r)) ? (det > 0 ? 1 : -1)
-                                                                                  : exactOrientation2d(s[0], s[1], t[0], t[1], cx, cy);
+        const int side = orientation2d(s[0], s[1], t[0], t[1], cx, cy);
         inside = side > 0 || (side == 0 && owns[i]);
       }
       if (!inside) continue;

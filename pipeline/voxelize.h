@@ -35,7 +35,10 @@ std::string fillName(Fill fill);
 Fill parseFill(const std::string& name);
 
 // A cubic grid of 2^depth voxels per axis whose corner is the bounds' minimum
-// and whose edge is the bounds' largest extent.
+// and whose edge is the bounds' largest extent. Refuses (Error Input, naming
+// `name`) a voxel size whose arithmetic would lose precision: subnormal (the
+// grid itself rounded), or finer than the spacing of doubles at the bounds'
+// coordinates (docs/robustness.md, "Units and precision").
 WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name);
 
 // The smallest depth (>= kMinDepth) whose grid at this voxel size holds the

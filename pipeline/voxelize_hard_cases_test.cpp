@@ -317,3 +317,101 @@ TEST(HardCases, SampleVoxelsTouchTheirTriangle) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+namespace {
+
+// Conservative against the oracle, triangle by triangle; the exact tests it needed.
+uint64_t expectOracleVoxels(const TriangleMesh& mesh, const WorldTransform& grid, int depth, const std::string& what) {
+  uint64_t exactTests = 0;
+  for (const auto& t : mesh.triangles) {
+    Vec3 v[3];
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) v[k][a] = (mesh.vertices[t[k]][a] - grid.origin[a]) / grid.voxelSize;
+    Voxelizer voxelizer(kUnitGrid, depth, VoxelMode::Conservative);
+    voxelizer.addInVoxelUnits(v);
+    exactTests += voxelizer.stats().exactTests;
+    uint64_t pairs = 0;
+    EXPECT_EQ(keysOf(voxelizer.finish()), oracle(v, depth, pairs))
+        << what << ": (" << v[0][0] << "," << v[0][1] << "," << v[0][2] << ") (" << v[1][0] << "," << v[1][1] << "," << v[1][2]
+        << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
+  }
+  return exactTests;
+}
+
+}  // namespace
+
+TEST(HardCases, FacesOnGridPlanesMatchTheOracleWithoutExactTests) {
+  // Boxes and walls whose faces lie on grid planes, or a fraction of a voxel
+  // off them, at several depths: the plane test is exact there, and the
+  // projected square test too, so no pair needs the oracle's predicate.
+  for (int depth : {3, 5}) {
+    const double n = double(int64_t{1} << depth);
+    for (double offset : {0.0, 1.0, 0.5, 0.25, 1.0 / 3}) {
+      const std::string at = "depth " + std::to_string(depth) + ", offset " + std::to_string(offset);
+      const TriangleMesh shapes[] = {
+          testing::box({offset, offset, offset}, {n - 1 + offset / 2, n / 2 + offset, n - 2}),  // a box
+          testing::box({offset, 1, 0}, {offset + 1, n - 1, n / 2}),                           // a wall one voxel thick
+          testing::box({2 + offset, 1, 1}, {2 + offset, n - 1 + offset, n - 3}),              // a wall of no thickness
+          testing::box({0, 0, 0}, {n, n, n}),                                                 // the grid's own faces
+      };
+      for (const TriangleMesh& shape : shapes) {
+        EXPECT_EQ(expectOracleVoxels(shape, kUnitGrid, depth, at), 0u) << at;
+      }
+      // A box turned in its own plane: its faces stay on grid planes, its edges leave the grid lines.
+      TriangleMesh slab = testing::box({1, 1, 2 + offset}, {n - 2, n - 3, 3});
+      for (auto& v : slab.vertices) v = {v[0] + 0.3 * (v[1] - 1), v[1] - 0.2 * (v[0] - 1), v[2]};
+      expectOracleVoxels(slab, kUnitGrid, depth, at + ", turned in its plane");
+    }
+  }
+}
+
+TEST(HardCases, ZeroAreaTrianglesOnGridLinesAndPlanesMatchTheOracle) {
+  // Segments along voxel edges, on voxel faces and across them (repeated
+  // vertices, as a fan of a polygon with repeated corners makes them).
+  const TriangleMesh segments{{{2, 3, 1}, {2, 3, 6.5}, {2, 1.5, 1}, {7.5, 3, 1}, {4.25, 0, 4}, {4.25, 8, 4}, {1, 1, 5}, {6, 4.5, 5}},
+                              {{0, 1, 0}, {0, 0, 1}, {2, 3, 2}, {4, 5, 4}, {6, 7, 7}, {0, 3, 3}, {1, 2, 2}, {3, 3, 3}}};
+  EXPECT_EQ(expectOracleVoxels(segments, kUnitGrid, 3, "segments"), 0u);
+  // Off the grid planes they still go to the oracle (and match it).
+  const TriangleMesh off{{{1.1, 2.3, 0.7}, {6.2, 5.9, 3.3}}, {{0, 1, 1}}};
+  EXPECT_GT(expectOracleVoxels(off, kUnitGrid, 3, "off the planes"), 0u);
+}
+
+TEST(HardCases, ASliverAlongTheGridDiagonalHasCandidatesNearItsVoxels) {
+  // The diagonal with its third vertex 1e-11 off the middle: the computed
+  // normal is rounding noise, and the plane bounds each column's cells only
+  // loosely. The triangle clipped to each column bounds them instead.
+  for (int depth : {5, 12}) {
+    const double n = double(int64_t{1} << depth);
+    Vec3 v[3] = {{0, 0, 0}, {n, n, n}, {n / 2, n / 2, n / 2 + 1e-11 * n}};
+    Voxelizer voxelizer(kUnitGrid, depth, VoxelMode::Conservative);
+    voxelizer.addInVoxelUnits(v);
+    const VoxelSet set = voxelizer.finish();
+    const VoxelizeStats stats = voxelizer.stats();
+    EXPECT_EQ(set.voxelCount(), uint64_t(7 * n - 6)) << depth;  // the diagonal's cells and the six more at each corner
+    EXPECT_LE(stats.candidatePairs, 4 * set.voxelCount()) << depth;
+    if (depth == 5) {
+      uint64_t pairs = 0;
+      EXPECT_EQ(keysOf(set), oracle(v, depth, pairs));
+    }
+  }
+  // Slivers 1e-11 off lines in other directions: the same bound on candidates, the oracle's voxels.
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 32.0), t(0.05, 0.95);
+  for (int i = 0; i < 200; ++i) {
+    Vec3 v[3];
+    v[0] = {u(rng), u(rng), u(rng)}, v[1] = {u(rng), u(rng), u(rng)};
+    const double s = t(rng);
+    for (int a = 0; a < 3; ++a) v[2][a] = v[0][a] + s * (v[1][a] - v[0][a]);
+    v[2][i % 3] += 1e-11;
+    Voxelizer voxelizer(kUnitGrid, 5, VoxelMode::Conservative);
+    voxelizer.addInVoxelUnits(v);
+    const std::vector<uint64_t> keys = keysOf(voxelizer.finish());
+    uint64_t pairs = 0;
+    ASSERT_EQ(keys, oracle(v, 5, pairs)) << "sliver " << i;
+    EXPECT_LE(voxelizer.stats().candidatePairs, 4 * keys.size()) << "sliver " << i;
+  }
+}
+
+}  // namespace svodag

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
 #include "core/error.h"
@@ -86,6 +87,50 @@ TEST(Voxelize, FitGridCoversTheBounds) {
   EXPECT_EQ(depthForVoxelSize(b, 0.24, "mesh"), 5);
   EXPECT_THROW(fitGrid(Bounds{{1, 1, 1}, {1, 1, 1}}, 4, "point"), Error);
   EXPECT_THROW(depthForVoxelSize(b, 1e-9, "mesh"), Error);
+}
+
+TEST(Voxelize, ScalesThatLosePrecisionAreRefusedAndNormalScalesGiveTheSameVoxels) {
+  const TriangleMesh unit{{{0.1, 0.2, 0.05}, {0.9, 0.3, 0.2}, {0.4, 0.8, 0.1}, {0.35, 0.4, 0.95}},
+                          {{0, 1, 2}, {0, 3, 1}, {1, 3, 2}, {2, 3, 0}}};
+  auto scaled = [&](double scale) {
+    TriangleMesh m = unit;
+    for (auto& v : m.vertices)
+      for (double& c : v) c *= scale;
+    return m;
+  };
+  const int depth = 6;
+  auto voxels = [&](const TriangleMesh& m) { return voxelizeMesh(m, fitGrid(meshBounds(m, "tetrahedron"), depth, "tetrahedron"), depth); };
+  const VoxelSet reference = voxels(unit);
+  EXPECT_GT(reference.voxelCount(), 1000u);
+  // Powers of two scale exactly: the same mesh, so the same voxels, from near the smallest normal voxel to near the largest.
+  for (int exponent : {-1000, -600, -20, 20, 600, 1000}) EXPECT_EQ(voxels(scaled(std::ldexp(1.0, exponent))), reference) << exponent;
+  // 5e-308 makes the voxel size subnormal: the grid would be rounded (once 11 912 voxels where 13 682 were right).
+  for (double scale : {5e-308, std::ldexp(1.0, -1020), 1e-310}) {
+    try {
+      voxels(scaled(scale));
+      ADD_FAILURE() << "scale " << scale << " was not refused";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Input);
+      EXPECT_NE(std::string(e.what()).find("tetrahedron: the voxel size"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("smallest normal double"), std::string::npos) << e.what();
+    }
+  }
+  // Voxels finer than the doubles at the coordinates: refused too.
+  TriangleMesh far = unit;
+  for (auto& v : far.vertices) v[0] += 1e12;
+  EXPECT_THROW(fitGrid(meshBounds(far, "far"), 21, "far"), Error);
+}
+
+TEST(Voxelize, PairsDecidedExactlyAreNeverMoreThanTheCandidates) {
+  // Zero-area triangles go to the oracle directly; their pairs are candidates too.
+  const TriangleMesh mesh{{{0.3, 0.4, 0.7}, {6.6, 7.1, 5.2}, {1.5, 6.5, 2.5}, {2.5, 1.5, 6.25}, {4.5, 4.5, 4.5}, {1.2, 2.2, 3.3}},
+                          {{0, 1, 1}, {2, 3, 2}, {4, 4, 4}, {0, 1, 5}, {5, 5, 5}}};
+  for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Exact}) {
+    VoxelizeStats stats;
+    voxelizeMesh(mesh, kUnitGrid, 3, mode, Fill::Surface, &stats);
+    EXPECT_GT(stats.exactTests, 0u) << modeName(mode);
+    EXPECT_LE(stats.exactTests, stats.candidatePairs) << modeName(mode);
+  }
 }
 
 }  // namespace svodag
