@@ -437,7 +437,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     int flatAxes = 0, flat = 0;
     for (int a = 0; a < 3; ++a)
       if (lo[a] == hi[a]) ++flatAxes, flat = a;
-    if (flatAxes >= 2) {
+    if (flatAxes >= 2 && !exactOnly) {
       for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x)
         for (int64_t y = loop.lo[1]; y <= loop.hi[1]; ++y)
           for (int64_t z = loop.lo[2]; z <= loop.hi[2]; ++z) bricks_.set(x, y, z);
@@ -445,7 +445,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
                                uint64_t(loop.hi[2] - loop.lo[2] + 1);
       return;
     }
-    const bool inPlane = flatAxes == 1 && sign[0] == 0 && sign[1] == 0 && sign[2] == 0;
+    const bool inPlane = !exactOnly && flatAxes == 1 && sign[0] == 0 && sign[1] == 0 && sign[2] == 0;
     const Vec3 ends[2] = {*p, *q};
     const Vec3 d = sub(*q, *p);
     int64_t cell[3];
@@ -506,7 +506,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // boxes, walls, floors): the plane test is exact, touchedCells already gives
   // the cells along c that touch it (both sides of a grid plane), and the
   // column's square against the projected triangle decides them all, exactly.
-  const bool onAxisPlane = sign[a] == 0 && sign[b] == 0;
+  const bool onAxisPlane = !exactOnly && sign[a] == 0 && sign[b] == 0;  // `exact` stays CGAL's on every pair
   // A sliver's computed normal is noise, and the plane bounds its columns'
   // cells by a wide window: the triangle clipped to the row and then to the
   // column bounds them instead by what the triangle reaches there (and the
