@@ -2,7 +2,11 @@
 // meshToVolume (unsigned distance field, narrow band of one voxel) on the same
 // mesh and grid, in the same run. Prints a Markdown table.
 //   voxelize_bench MESH... [--depths 12,13] [--repeat 3] [--no-peer]
-// --no-peer skips OpenVDB (for profiling svodag alone).
+//                  [--cubes 9,10,11,12] [--slivers 12,14,16,18]
+// --no-peer skips OpenVDB (for profiling svodag alone). --cubes and
+// --slivers print the hard shapes' tables instead (docs/voxelize.md): a cube
+// with its faces on grid planes beside the same cube turned by 0.01 rad, and
+// a sliver along the grid's diagonal beside a normal triangle.
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/MeshToVolume.h>
 
@@ -11,6 +15,8 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -19,6 +25,7 @@
 #include "bench/common/depth_list.h"
 #include "formats/mesh/mesh.h"
 #include "pipeline/voxelize.h"
+#include "tests/support/meshes.h"
 
 using namespace svodag;
 
@@ -41,6 +48,72 @@ double bestOf(int repeat, F&& f) {
   return best;
 }
 
+struct Run {
+  uint64_t voxels = 0;
+  VoxelizeStats stats;
+  double seconds = 0;
+};
+
+// One thread, the grid fitted to the mesh's bounds as in a build; the best
+// of `repeat` in CPU seconds, which a loaded machine disturbs less than wall time.
+Run voxelizeAlone(const TriangleMesh& mesh, int depth, int repeat) {
+  const WorldTransform transform = fitGrid(meshBounds(mesh, "shape"), depth, "shape");
+  Run run;
+  run.seconds = 1e300;
+  for (int i = 0; i < repeat; ++i) {
+    const std::clock_t start = std::clock();
+    run.voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &run.stats, 1).voxelCount();
+    run.seconds = std::min(run.seconds, double(std::clock() - start) / CLOCKS_PER_SEC);
+  }
+  return run;
+}
+
+TriangleMesh turned(TriangleMesh mesh, double radians) {
+  const double c = std::cos(radians), s = std::sin(radians);
+  for (auto& v : mesh.vertices) {  // about z, then about x: no face stays on a grid plane
+    const double x = c * v[0] - s * v[1], y = s * v[0] + c * v[1];
+    v = {x, c * y - s * v[2], s * y + c * v[2]};
+  }
+  return mesh;
+}
+
+void cubeRows(const std::vector<int>& depths, int repeat) {
+  const TriangleMesh cube = svodag::testing::box({0, 0, 0}, {1, 1, 1});
+  const TriangleMesh tilted = turned(cube, 0.01);
+  std::printf("| depth | axis-aligned voxels | exact of candidates | axis-aligned, s | turned voxels | exact of candidates "
+              "| turned, s | axis-aligned / turned |\n|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (int depth : depths) {
+    const Run flat = voxelizeAlone(cube, depth, repeat), turn = voxelizeAlone(tilted, depth, repeat);
+    std::printf("| %d | %llu | %llu of %llu | %.3f | %llu | %llu of %llu | %.3f | %.2f× |\n", depth, (unsigned long long)flat.voxels,
+                (unsigned long long)flat.stats.exactTests, (unsigned long long)flat.stats.candidatePairs, flat.seconds,
+                (unsigned long long)turn.voxels, (unsigned long long)turn.stats.exactTests,
+                (unsigned long long)turn.stats.candidatePairs, turn.seconds, flat.seconds / turn.seconds);
+    std::fflush(stdout);
+  }
+}
+
+void sliverRows(const std::vector<int>& depths, int repeat) {
+  // The grid's diagonal with a third vertex 1e-11 off its middle: the normal
+  // is rounding noise. The normal triangle shares the long edge (whose ties
+  // on the lattice's corners both send to the oracle) and is about two voxels
+  // wide, so it has about as many voxels.
+  const TriangleMesh sliver{{{0, 0, 0}, {1, 1, 1}, {0.5, 0.5, 0.5 + 1e-11}}, {{0, 1, 2}}};
+  std::printf("| depth | sliver voxels | candidates | exact | sliver, s | candidates / voxel | normal voxels | candidates "
+              "| exact | normal, s | ns per voxel: sliver, normal |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (int depth : depths) {
+    const double voxel = std::ldexp(1.0, -depth);
+    const TriangleMesh normal{{{0, 0, 0}, {1, 1, 1}, {0.5 + 0.31 * voxel, 0.5 - 1.73 * voxel, 0.5 + 1.91 * voxel}}, {{0, 1, 2}}};
+    const Run thin = voxelizeAlone(sliver, depth, repeat), wide = voxelizeAlone(normal, depth, repeat);
+    std::printf("| %d | %llu | %llu | %llu | %.3f | %.2f | %llu | %llu | %llu | %.3f | %.0f, %.0f |\n", depth,
+                (unsigned long long)thin.voxels, (unsigned long long)thin.stats.candidatePairs,
+                (unsigned long long)thin.stats.exactTests, thin.seconds, double(thin.stats.candidatePairs) / double(thin.voxels),
+                (unsigned long long)wide.voxels, (unsigned long long)wide.stats.candidatePairs,
+                (unsigned long long)wide.stats.exactTests, wide.seconds, thin.seconds / double(thin.voxels) * 1e9,
+                wide.seconds / double(wide.voxels) * 1e9);
+    std::fflush(stdout);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -48,6 +121,7 @@ int main(int argc, char** argv) {
   std::vector<int> depths{12, 13};
   int repeat = 3;
   bool peer = true;
+  std::vector<int> cubeDepths, sliverDepths;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--depths" && i + 1 < argc) {
@@ -56,9 +130,19 @@ int main(int argc, char** argv) {
       repeat = std::stoi(argv[++i]);
     } else if (arg == "--no-peer") {
       peer = false;
+    } else if (arg == "--cubes" && i + 1 < argc) {
+      cubeDepths = bench::parseDepthList(argv[++i]);
+    } else if (arg == "--slivers" && i + 1 < argc) {
+      sliverDepths = bench::parseDepthList(argv[++i]);
     } else {
       meshes.push_back(arg);
     }
+  }
+  if (!cubeDepths.empty() || !sliverDepths.empty()) {
+    if (!cubeDepths.empty()) cubeRows(cubeDepths, repeat);
+    if (!cubeDepths.empty() && !sliverDepths.empty()) std::printf("\n");
+    if (!sliverDepths.empty()) sliverRows(sliverDepths, repeat);
+    return 0;
   }
   openvdb::initialize();
   std::printf("| scan | depth | triangles | svodag voxels | svodag 1 thread, s | svodag 2 threads, s | svodag voxels/s (2 threads) "
