@@ -19,5 +19,13 @@ scans=("$top/data/bunny.ply")
   echo
   "$build/bench/voxelize_bench" "${scans[@]}" --depths 12,13 --repeat 3
   cat "$top/bench/voxelize/notes.md"
+  echo
+  echo "## Hard shapes: faces on grid planes, slivers"
+  echo
+  echo "Made by \`build/bench/voxelize_bench --cubes 9,10,11,12 --slivers 12,13,14,15,16,17,18 --repeat 3\` (commit"
+  echo "$(git -C "$top" rev-parse --short HEAD), $(nproc) cores)."
+  echo
+  "$build/bench/voxelize_bench" --cubes 9,10,11,12 --slivers 12,13,14,15,16,17,18 --repeat 3
+  cat "$top/bench/voxelize/hard_shapes.md"
 } >"$top/docs/voxelize.md"
 cat "$top/docs/voxelize.md"
