@@ -511,19 +511,17 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // cells by a wide window: the triangle clipped to the row and then to the
   // column bounds them instead by what the triangle reaches there (and the
   // row's columns when the projection onto (a, b) has no exact area).
-  const bool clipToColumns = !exactOnly && !onAxisPlane && (widen > 1 || tests.columnAlways);
   Polygon whole;
-  double clipMargin = 0;
-  if (clipToColumns) {
-    whole.size = 3;
-    double far = 1;
-    for (int k = 0; k < 3; ++k) {
-      whole.p[k] = v[k];
-      for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
-      far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
-    }
-    clipMargin = 1e-9 * far;  // far above the clipping's rounding (about 1e-15 of `far`)
+  whole.size = 3;
+  double far = 1;
+  for (int k = 0; k < 3; ++k) {
+    whole.p[k] = v[k];
+    for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
+    far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
   }
+  const double clipMargin = 1e-9 * far;  // far above the clipping's rounding (about 1e-15 of `far`)
+  // (Coordinates beyond 2^60 voxels could overflow the clipping's differences: they keep the plane's window.)
+  const bool clipToColumns = !exactOnly && !onAxisPlane && (widen > 1 || tests.columnAlways) && far < 0x1p60;
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
