@@ -321,10 +321,12 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
   return int64_t(k) - (t == k && normalSign > 0 ? 1 : 0);
 }
 
-// A convex polygon: the triangle clipped to a slab, then to a column.
-// Each of the four clipping planes adds at most one vertex.
+// The triangle clipped to a slab, then to a column. Exactly, each of the
+// four clipping planes adds at most one vertex; in double, a sliver's
+// rounded vertices may zigzag across a plane, and a clip emits at most two
+// vertices per edge: 3 * 2^4 is room for any input.
 struct Polygon {
-  Vec3 p[7];
+  Vec3 p[48];
   int size = 0;
 };
 
