@@ -46,10 +46,8 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
 TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
                                          std::string binsPath, uint64_t bufferBytes)
     : grid_(grid), transform_(transform), by_(by),
-      bufferRecords_(std::max<size_t>(1024, bufferBytes / sizeof(Record))),
-      bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {
-  buffer_.reserve(bufferRecords_);
-}
+      bufferRecords_(std::max<size_t>(kFirstBufferRecords, bufferBytes / sizeof(Record))),
+      bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {}
 
 TrianglePartitioner::~TrianglePartitioner() = default;
 
@@ -67,10 +65,21 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
         for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
           const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
                                                     : grid_.tileIndex(tx, ty, tz);
+          if (buffer_.size() == buffer_.capacity() && !grow()) flush();
           buffer_.push_back({bin, t});
-          if (buffer_.size() >= bufferRecords_) flush();
         }
   }
+}
+
+// The buffer takes memory as triangles come, not its whole share up front (a
+// small mesh under a large --memory): it doubles while the old and the new
+// buffer together fit the share, so it ends between a third and two thirds
+// of it. False when it may not grow: then it is flushed.
+bool TrianglePartitioner::grow() {
+  const size_t next = std::max<size_t>(kFirstBufferRecords, buffer_.capacity() * 2);
+  if (buffer_.capacity() + next > bufferRecords_) return false;
+  buffer_.reserve(next);
+  return true;
 }
 
 // One run: the buffer sorted by bin, each bin's triangles one extent.

@@ -47,12 +47,14 @@ class TrianglePartitioner {
     uint64_t bin;
     Triangle triangle;
   };
+  bool grow();
   void flush();
 
+  static constexpr size_t kFirstBufferRecords = 1024;
   TileGrid grid_;
   WorldTransform transform_;
   BinBy by_;
-  size_t bufferRecords_;
+  size_t bufferRecords_;  // the share of memory the buffer may take, in records
   std::vector<Record> buffer_;
   std::vector<uint64_t> extents_;  // bin, offset, count, checksum: four words each
   std::unique_ptr<AtomicFileWriter> bins_;
