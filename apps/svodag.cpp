@@ -10,6 +10,7 @@
 
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
 #include "formats/stats.h"
 #include "formats/svdag.h"
@@ -128,8 +129,17 @@ constexpr int kSomeInputsLeftOut = 6;
 
 int runBuild(const BuildOptions& build) {
   // An interrupted build has no output yet (it is written atomically), so
-  // its rerun gets past this.
-  refuseToReplace(build.output, build.force);
+  // its rerun gets past this; one killed after the rename, before it
+  // cleaned up, finds its output finished.
+  if (!build.force && std::filesystem::exists(build.output)) {
+    if (const std::optional<BuildReport> r = finishWrittenBuild(build)) {
+      for (const std::string& skipped : r->skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
+      std::fprintf(stderr, "%s: written already by this build (%llu voxels at depth %d, %llu bytes); its work directory is cleaned up\n",
+                   build.output.c_str(), static_cast<unsigned long long>(r->voxels), r->depth, static_cast<unsigned long long>(r->fileBytes));
+      return r->skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
+    }
+    refuseToReplace(build.output, false);
+  }
   const BuildReport r = svodag::build(build);
   printReport(build, r);
   return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
@@ -271,13 +281,13 @@ int main(int argc, char** argv) {
 
   try {
     if (*buildCmd) {
-      if (!memory.empty()) build.memoryBudget = parseByteSize(memory, "--memory");
+      if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
       return each ? runBuildEach(build) : runBuild(build);
     }
     if (*planCmd) {
-      if (!memory.empty()) build.memoryBudget = parseByteSize(memory, "--memory");
+      if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
       build.planOnly = true;
@@ -299,7 +309,7 @@ int main(int argc, char** argv) {
       } catch (const std::exception&) {
         throw Error(ErrorKind::Usage, "--shard " + shardText + ": want I/N, e.g. 3/16");
       }
-      if (!memory.empty()) shard.memoryBudget = parseByteSize(memory, "--memory");
+      if (!memory.empty()) shard.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = buildShard(shard);
       std::fprintf(stderr, "%s: shard %d/%d: %llu tiles built (%llu of the plan's tiles were there already), %llu voxels in this shard's tiles, %.2f s\n", shard.workDir.c_str(),
                    shard.shard, shard.shards, static_cast<unsigned long long>(r.tilesBuilt),
@@ -308,7 +318,7 @@ int main(int argc, char** argv) {
     }
     if (*mergeCmd) {
       refuseToReplace(mergePlan.output, force);
-      if (!memory.empty()) mergePlan.memoryBudget = parseByteSize(memory, "--memory");
+      if (!memory.empty()) mergePlan.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = mergePlanned(mergePlan);
       std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n", mergePlan.output.c_str(),
                    static_cast<unsigned long long>(r.tiles), static_cast<unsigned long long>(r.voxels),
@@ -325,6 +335,7 @@ int main(int argc, char** argv) {
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {
       refuseToReplace(out, force);
+      const InputFile input(in);  // refused before its extension is looked at if it is not a regular file
       writeBinaryPly(readMesh(in), out);
       return 0;
     }

@@ -16,27 +16,23 @@ struct CrashSchedule {
   long long at = 0;  // 0: never
   std::atomic<long long> calls{0};
 
-  CrashSchedule() {
-    const char* spec = std::getenv("SVODAG_CRASH_AT");
+  explicit CrashSchedule(const char* variable) {
+    const char* spec = std::getenv(variable);
     if (!spec) return;
     const char* colon = std::strrchr(spec, ':');
     if (!colon) return;
     name.assign(spec, colon);
     at = std::atoll(colon + 1);
   }
+  bool due(const char* point) { return at > 0 && name == point && calls.fetch_add(1) + 1 == at; }
 };
-
-CrashSchedule& schedule() {
-  static CrashSchedule s;
-  return s;
-}
 
 }  // namespace
 
 void crashPoint(const char* name) {
-  CrashSchedule& s = schedule();
-  if (s.at <= 0 || s.name != name) return;
-  if (s.calls.fetch_add(1) + 1 == s.at) ::raise(SIGKILL);
+  static CrashSchedule kill("SVODAG_CRASH_AT"), stop("SVODAG_STOP_AT");
+  if (kill.due(name)) ::raise(SIGKILL);
+  if (stop.due(name)) ::raise(SIGSTOP);
 }
 
 }  // namespace svodag

@@ -1,6 +1,7 @@
 #include "formats/file_io.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include <xxhash.h>
 
@@ -24,34 +25,116 @@ void throwIoError(const std::string& where, const std::string& action, int err, 
   throw Error(ErrorKind::Io, message);
 }
 
-uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throwIoError(path, "cannot open", errno);
+namespace {
+
+// What a file is when it is not a regular one, for the refusal.
+const char* fileKind(mode_t mode) {
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISSOCK(mode)) return "a socket";
+  return "not a file";
+}
+
+[[noreturn]] void refuseNonRegular(const std::string& path, mode_t mode) {
+  throw Error(ErrorKind::Io, path + ": not a regular file (" + fileKind(mode) + ")");
+}
+
+int64_t mtimeNsOf(const struct stat& st) { return int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec; }
+
+}  // namespace
+
+int openRegularFile(const std::string& path, struct stat& st) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    const int err = errno;
+    // A socket cannot be opened at all (ENXIO): say what it is.
+    if (err == ENXIO && ::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) refuseNonRegular(path, st.st_mode);
+    throwIoError(path, "cannot open for reading", err);
+  }
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    throwIoError(path, "cannot read its status", err);
+  }
+  if (!S_ISREG(st.st_mode)) {
+    ::close(fd);
+    refuseNonRegular(path, st.st_mode);
+  }
+  const int flags = ::fcntl(fd, F_GETFL);
+  if (flags < 0 || ::fcntl(fd, F_SETFL, flags & ~O_NONBLOCK) != 0) {
+    const int err = errno;
+    ::close(fd);
+    throwIoError(path, "cannot open for reading", err);
+  }
+  return fd;
+}
+
+InputFile::InputFile(std::string path) : path_(std::move(path)) {
+  struct stat st{};
+  fd_ = openRegularFile(path_, st);
+  bytes_ = uint64_t(st.st_size);
+  mtimeNs_ = mtimeNsOf(st);
+  device_ = uint64_t(st.st_dev);
+  inode_ = uint64_t(st.st_ino);
+}
+
+InputFile::InputFile(InputFile&& other) noexcept { *this = std::move(other); }
+
+InputFile& InputFile::operator=(InputFile&& other) noexcept {
+  std::swap(path_, other.path_);
+  std::swap(fd_, other.fd_);
+  std::swap(bytes_, other.bytes_);
+  std::swap(mtimeNs_, other.mtimeNs_);
+  std::swap(device_, other.device_);
+  std::swap(inode_, other.inode_);
+  return *this;
+}
+
+InputFile::~InputFile() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+uint64_t InputFile::checksum() const {
+  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
+  XXH3_64bits_reset(state.get());
+  readDescriptorInChunks(fd_, path_, [&](const char* data, size_t bytes) { XXH3_64bits_update(state.get(), data, bytes); });
+  return XXH3_64bits_digest(state.get());
+}
+
+std::string InputFile::changeSinceOpened() const {
+  struct stat now{};
+  if (::fstat(fd_, &now) != 0) return std::string("cannot read its status: ") + std::strerror(errno);
+  if (uint64_t(now.st_size) != bytes_)
+    return "its size changed from " + std::to_string(bytes_) + " to " + std::to_string(uint64_t(now.st_size)) + " bytes";
+  if (mtimeNsOf(now) != mtimeNs_) return "it was modified";
+  struct stat atPath{};
+  if (::stat(path_.c_str(), &atPath) != 0) return "it was removed or renamed";
+  if (uint64_t(atPath.st_dev) != device_ || uint64_t(atPath.st_ino) != inode_) return "it was replaced: its path names another file now";
+  return "";
+}
+
+uint64_t readDescriptorInChunks(int fd, const std::string& path, const std::function<void(const char*, size_t)>& use) {
   std::vector<char> buffer(size_t{1} << 20);
   uint64_t offset = 0;
-  try {
-    for (;;) {
-      const ssize_t n = ::read(fd, buffer.data(), buffer.size());
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) throwIoError(path, "read failed at byte " + std::to_string(offset), errno);
-      if (n == 0) break;
-      use(buffer.data(), size_t(n));
-      offset += uint64_t(n);
-    }
-  } catch (...) {
-    ::close(fd);
-    throw;
+  for (;;) {
+    const ssize_t n = ::pread(fd, buffer.data(), buffer.size(), off_t(offset));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) throwIoError(path, "read failed at byte " + std::to_string(offset), errno);
+    if (n == 0) break;
+    use(buffer.data(), size_t(n));
+    offset += uint64_t(n);
   }
-  ::close(fd);
   return offset;
 }
 
-uint64_t fileChecksum(const std::string& path) {
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
-  XXH3_64bits_reset(state.get());
-  readFileInChunks(path, [&](const char* data, size_t bytes) { XXH3_64bits_update(state.get(), data, bytes); });
-  return XXH3_64bits_digest(state.get());
+uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use) {
+  const InputFile file(path);
+  return readDescriptorInChunks(file.fd(), path, use);
 }
+
+uint64_t fileChecksum(const std::string& path) { return InputFile(path).checksum(); }
 
 void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset) {
   auto* p = static_cast<uint8_t*>(data);

@@ -8,6 +8,8 @@
 #include <string>
 #include <string_view>
 
+#include <sys/stat.h>
+
 namespace svodag {
 
 // Throws Error(Io) "WHERE: ACTION: <strerror(err)>", followed by
@@ -16,9 +18,49 @@ namespace svodag {
 [[noreturn]] void throwIoError(const std::string& where, const std::string& action, int err,
                                std::string_view whenDiskFull = "the disk is full");
 
+// Opens a file to read it (O_CLOEXEC) and refuses anything but a regular
+// file, naming what it is: "PATH: not a regular file (a FIFO)". O_NONBLOCK
+// while it opens, so that a FIFO without a writer does not block open();
+// cleared before the descriptor is returned. `st` gets the file's status.
+// Every reader of a file a user names opens it so. Throws Error(Io).
+int openRegularFile(const std::string& path, struct stat& st);
+
+// A file the user gave to read, opened once (openRegularFile) and held open:
+// every pass over it reads the same file through this descriptor, even when
+// its path is replaced meanwhile (an editor or exporter saving by rename).
+class InputFile {
+ public:
+  explicit InputFile(std::string path);
+  InputFile(InputFile&& other) noexcept;
+  InputFile& operator=(InputFile&& other) noexcept;
+  InputFile(const InputFile&) = delete;
+  InputFile& operator=(const InputFile&) = delete;
+  ~InputFile();
+
+  const std::string& path() const { return path_; }  // as given: for messages
+  int fd() const { return fd_; }
+  uint64_t bytes() const { return bytes_; }  // when opened
+  int64_t mtimeNs() const { return mtimeNs_; }
+  // XXH3-64 of its bytes, read through the descriptor.
+  uint64_t checksum() const;
+  // How the file differs from when it was opened ("" when it does not): its
+  // size or modification time changed, or its path names another file now.
+  std::string changeSinceOpened() const;
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  uint64_t bytes_ = 0;
+  int64_t mtimeNs_ = 0;
+  uint64_t device_ = 0, inode_ = 0;
+};
+
 // Reads a whole file front to back in 1 MiB chunks, calling `use` on each;
 // returns the bytes read. Errors name the file and the byte.
 uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use);
+// The same through an open descriptor, from its first byte (pread: the
+// descriptor's offset is neither used nor moved); `path` names it in errors.
+uint64_t readDescriptorInChunks(int fd, const std::string& path, const std::function<void(const char*, size_t)>& use);
 
 // XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);

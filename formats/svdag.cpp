@@ -201,13 +201,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 SvdagFile SvdagFile::open(const std::string& path) {
   SvdagFile file;
   file.path_ = path;
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
   struct stat st{};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": not a regular file");
-  }
+  const int fd = openRegularFile(path, st);  // a FIFO or a device is refused, not waited on
   const size_t size = static_cast<size_t>(st.st_size);
   if (size > 0) {
     void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
@@ -326,6 +321,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
   out.overwrite(0, &header, sizeof header);
   out.overwrite(kTableOffset, table.data(), table.size() * sizeof(SectionEntry));
   if (out.written() != offset) throw Error(ErrorKind::Internal, path + ": wrote " + std::to_string(out.written()) + " bytes, laid out " + std::to_string(offset));
+  if (write.beforeRename) write.beforeRename(header.headerChecksum, out.written());
   out.commit();
   return header.headerChecksum;
 }

@@ -68,6 +68,9 @@ struct LevelSource {
 struct WriteOptions {
   bool flushToDisk = true;            // see AtomicFileWriter (formats/file_io.h)
   std::function<void()> afterSection;  // after each section (progress, fault injection)
+  // Once every byte is written, before the file is renamed into place: its
+  // header checksum and size (a build journals them there).
+  std::function<void(uint64_t headerChecksum, uint64_t bytes)> beforeRename;
 };
 uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
                           const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,

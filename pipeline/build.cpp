@@ -63,17 +63,16 @@ void include(Bounds& bounds, bool& any, const Point3& v) {
 // Pass 1: the bounds of every triangle of every input (their union is the
 // scene). With `badInputs`, an input that fails to read is left out and
 // named there, instead of failing the build.
-SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& read, Progress* progress = nullptr,
+SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& read, Progress* progress = nullptr,
                     std::vector<std::pair<size_t, std::string>>* badInputs = nullptr) {
   SceneScan scan;
   bool any = false;
   std::vector<Triangle> batch;
   for (size_t index = 0; index < inputs.size(); ++index) {
-    const std::string& path = inputs[index];
     SceneScan file;
     bool fileAny = false;
     try {
-      auto stream = openTriangleStream(path, read);
+      auto stream = openTriangleStream(inputs[index], read);
       while (stream->next(batch, kBatchTriangles) > 0) {
         for (const Triangle& t : batch)
           for (const Point3& v : t.v) include(file.bounds, fileAny, v);
@@ -99,7 +98,7 @@ SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& r
     throw Error(ErrorKind::Input, all);
   }
   if (scan.triangles == 0)
-    throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0] : "the input meshes") + ": no triangles");
+    throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0].path() : "the input meshes") + ": no triangles");
   return scan;
 }
 
@@ -114,13 +113,13 @@ WorldTransform sceneGrid(const Bounds& bounds, const BuildOptions& options, cons
 }
 
 // Pass 2: every batch split between the threads' voxelizers.
-VoxelSet voxelizeScene(const std::vector<std::string>& inputs, const ReadOptions& read, const WorldTransform& transform,
+VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& read, const WorldTransform& transform,
                        int depth, VoxelMode mode, Fill fill, int threads, VoxelizeStats& stats) {
   std::vector<Voxelizer> shares;
   for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
   std::vector<Triangle> batch;
-  for (const std::string& path : inputs) {
-    auto stream = openTriangleStream(path, read);
+  for (const InputFile& input : inputs) {
+    auto stream = openTriangleStream(input, read);
     while (stream->next(batch, kBatchTriangles) > 0) {
       onThreads(threads, [&](int i) {
         const size_t begin = batch.size() * i / threads, end = batch.size() * (i + 1) / threads;
@@ -131,15 +130,33 @@ VoxelSet voxelizeScene(const std::vector<std::string>& inputs, const ReadOptions
   return Voxelizer::finishTogether(shares, &stats);
 }
 
-nlohmann::json describeSources(const std::vector<std::string>& inputs) {
-  nlohmann::json sources = nlohmann::json::array();
-  for (const std::string& path : inputs)
-  {
+// An input as the output's metadata names it: by file name and size.
+struct SourceFile {
+  std::string path;
+  uint64_t bytes = 0;
+};
+
+std::vector<SourceFile> sourcesOf(const std::vector<InputFile>& inputs) {
+  std::vector<SourceFile> sources;
+  for (const InputFile& f : inputs) sources.push_back({f.path(), f.bytes()});
+  return sources;
+}
+
+// The inputs of a planned build, which the merge does not open: by path.
+std::vector<SourceFile> sourcesAt(const std::vector<std::string>& paths) {
+  std::vector<SourceFile> sources;
+  for (const std::string& path : paths) {
     std::error_code error;
     const auto bytes = std::filesystem::file_size(path, error);
     if (error) throw Error(ErrorKind::Io, path + ": cannot read its size: " + error.message());
-    sources.push_back({{"file", std::filesystem::path(path).filename().string()}, {"bytes", bytes}});
+    sources.push_back({path, bytes});
   }
+  return sources;
+}
+
+nlohmann::json describeSources(const std::vector<SourceFile>& inputs) {
+  nlohmann::json sources = nlohmann::json::array();
+  for (const SourceFile& f : inputs) sources.push_back({{"file", std::filesystem::path(f.path).filename().string()}, {"bytes", f.bytes}});
   return sources;
 }
 
@@ -159,12 +176,12 @@ uint64_t writeVoxels(const std::string& output, const VoxelSet& voxels, const Wo
 
 // No times, hosts or absolute paths: the same inputs (by file name and size)
 // and parameters give the same bytes.
-std::string buildMetadata(const BuildOptions& options, int depth, const WorldTransform& transform, uint64_t triangles,
-                          uint64_t skipped, uint64_t voxels) {
+std::string buildMetadata(const BuildOptions& options, const std::vector<SourceFile>& sources, int depth, const WorldTransform& transform,
+                          uint64_t triangles, uint64_t skipped, uint64_t voxels) {
   const nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
-      {"sources", describeSources(options.inputs)},
+      {"sources", describeSources(sources)},
       {"parameters", {{"depth", depth}, {"mode", options.mode}, {"fill", options.fill}, {"voxel_size", transform.voxelSize}}},
       {"statistics", {{"triangles", triangles}, {"skipped_triangles", skipped}, {"voxels", voxels}}},
   };
@@ -185,12 +202,14 @@ BuildReport buildInMemory(const BuildOptions& options) {
   ReadOptions read;
   read.skipBad = options.skipBad;
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
-  const SceneScan scan = scanScene(options.inputs, read);
+  std::vector<InputFile> inputs;
+  for (const std::string& path : options.inputs) inputs.emplace_back(path);
+  const SceneScan scan = scanScene(inputs, read);
   int depth = options.depth;
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
 
   VoxelizeStats voxelizeStats;
-  const VoxelSet voxels = voxelizeScene(options.inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
+  const VoxelSet voxels = voxelizeScene(inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
   if (voxels.bricks.empty())
     throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
                                                                         std::to_string(voxelizeStats.openRays) + " rays met it an odd number of times)"
@@ -203,7 +222,8 @@ BuildReport buildInMemory(const BuildOptions& options) {
   report.candidatePairs = voxelizeStats.candidatePairs;
   report.exactTests = voxelizeStats.exactTests;
   report.fileBytes = writeVoxels(options.output, voxels, transform,
-                                 buildMetadata(options, depth, transform, report.triangles, report.skippedTriangles, report.voxels), &report);
+                                 buildMetadata(options, sourcesOf(inputs), depth, transform, report.triangles, report.skippedTriangles, report.voxels),
+                                 &report);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
 }
@@ -222,30 +242,16 @@ constexpr double kFaceVoxelsPerTileFace = 3.0;
 // A full brick of a solid tile: brick map, sort scratch, octree, reduction.
 constexpr double kBytesPerSolidBrick = 64.0;
 
-struct InputFile {
-  std::string path;
-  uint64_t bytes = 0;
-  int64_t mtimeNs = 0;
-  uint64_t checksum = 0;
-};
-
-InputFile describeInput(const std::string& path) {
-  struct stat st{};
-  if (::stat(path.c_str(), &st) != 0) throwIoError(path, "cannot read", errno);
-  InputFile in;
-  in.path = std::filesystem::absolute(path).lexically_normal().string();
-  in.bytes = uint64_t(st.st_size);
-  in.mtimeNs = int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
-  in.checksum = fileChecksum(path);
-  return in;
-}
-
-// What the work directory is for: the inputs as they are now and every
-// parameter that changes the output (not threads or memory: they do not).
-std::string manifestJson(const std::vector<InputFile>& inputs, const BuildOptions& o, int tileDepth) {
+// What the work directory is for: the inputs as they are now (each
+// checksum read through the descriptor the build reads the file by) and
+// every parameter that changes the output (not threads or memory: they do not).
+std::string manifestJson(const std::vector<InputFile>& inputs, const std::vector<uint64_t>& checksums, const BuildOptions& o, int tileDepth) {
   nlohmann::json files = nlohmann::json::array();
-  for (const InputFile& f : inputs)
-    files.push_back({{"path", f.path}, {"bytes", f.bytes}, {"mtime_ns", f.mtimeNs}, {"xxh3", hex64(f.checksum)}});
+  for (size_t i = 0; i < inputs.size(); ++i)
+    files.push_back({{"path", std::filesystem::absolute(inputs[i].path()).lexically_normal().string()},
+                     {"bytes", inputs[i].bytes()},
+                     {"mtime_ns", inputs[i].mtimeNs()},
+                     {"xxh3", hex64(checksums[i])}});
   return nlohmann::json{{"svodag_work", 1},
                         {"inputs", files},
                         {"parameters",
@@ -297,13 +303,20 @@ uint64_t filesBytes(const std::vector<std::string>& paths) {
 }
 
 // The files a build holds open at once, whatever the number of tiles: the
-// work directory's lock, the journal, the bins, an input and its vertex
-// file, the output or a merged level, two scratch files, and one tile per
-// thread; the standard streams and a margin for the libraries.
-void checkOpenFileLimit(int threads) {
+// work directory's lock, the journal, the bins, an input's vertex file, the
+// output or a merged level, two scratch files, and one tile per thread; the
+// standard streams and a margin for the libraries; and every input, each
+// held open for the whole build. A soft limit below that is raised up to
+// the hard one.
+void checkOpenFileLimit(int threads, size_t inputs = 0) {
   struct rlimit limit{};
   if (::getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return;
-  const uint64_t needed = 3 + 8 + uint64_t(threads) + 8;
+  const uint64_t needed = 3 + 8 + uint64_t(threads) + 8 + inputs;
+  if (limit.rlim_cur < needed && (limit.rlim_max == RLIM_INFINITY || limit.rlim_max >= needed)) {
+    struct rlimit raised = limit;
+    raised.rlim_cur = needed;
+    if (::setrlimit(RLIMIT_NOFILE, &raised) == 0) return;
+  }
   if (limit.rlim_cur < needed)
     throw Error(ErrorKind::Usage, "the build needs up to " + std::to_string(needed) + " open files on " + std::to_string(threads) +
                                       " threads, and ulimit -n is " + std::to_string(limit.rlim_cur) + ": raise it or give fewer --threads");
@@ -327,14 +340,64 @@ std::vector<std::string> tileEntry(uint64_t tile, const TileRecord& r) {
           std::to_string(r.openRays)};
 }
 
+// Whether two manifests are of the same build but for the tile depth (which
+// does not change the output); `oldTileDepth` gets the earlier one's.
+bool sameBuildButTileDepth(const std::string& before, const std::string& now, int& oldTileDepth) {
+  auto old = nlohmann::json::parse(before, nullptr, false);
+  auto current = nlohmann::json::parse(now, nullptr, false);
+  if (old.is_discarded() || !old.contains("parameters") || !old["parameters"].is_object()) return false;
+  const auto& oldTile = old["parameters"]["tile_depth"];
+  oldTileDepth = oldTile.is_number_integer() ? oldTile.get<int>() : 0;
+  old["parameters"].erase("tile_depth");
+  current["parameters"].erase("tile_depth");
+  return old == current;
+}
+
+// An input saved over during the build (in place, or by a rename as
+// editors and exporters do) would give an output of neither file: refused
+// before anything is written; the work directory stays for the rerun.
+void checkUnchanged(const std::vector<InputFile>& inputs, const WorkDir& work) {
+  for (const InputFile& input : inputs)
+    if (const std::string change = input.changeSinceOpened(); !change.empty())
+      throw Error(ErrorKind::Input, input.path() + ": changed during the build (" + change + "); nothing was written, " + work.root() +
+                                        " is kept (give --force to build the file as it is now)");
+}
+
+// --work, or by default OUTPUT.work beside the output.
+std::string workRootOf(const BuildOptions& options) { return options.workDir.empty() ? options.output + ".work" : options.workDir; }
+
+// A finished build's work directory: the default one goes, a named one
+// keeps its manifest and journal; --keep-work keeps everything.
+void cleanUpWork(const WorkDir& work, bool defaultWork, bool keepWork) {
+  if (keepWork) return;
+  if (defaultWork) {
+    std::error_code error;
+    std::filesystem::remove_all(work.root(), error);
+  } else {
+    work.removeArtifacts();
+  }
+}
+
 }  // namespace
 
-uint64_t defaultMemoryBudget() {
-  uint64_t total = uint64_t(::sysconf(_SC_PHYS_PAGES)) * uint64_t(::sysconf(_SC_PAGESIZE));
-  std::ifstream cgroup("/sys/fs/cgroup/memory.max");
+MachineMemory machineMemory() {
+  MachineMemory m{uint64_t(::sysconf(_SC_PHYS_PAGES)) * uint64_t(::sysconf(_SC_PAGESIZE)), "this machine's memory"};
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");  // "max" when there is no limit
   uint64_t limit = 0;
-  if (cgroup >> limit && limit > 0) total = std::min(total, limit);
-  return std::max<uint64_t>(total / 2, uint64_t{64} << 20);
+  if (cgroup >> limit && limit > 0 && limit < m.bytes) m = {limit, "the memory limit of this cgroup (/sys/fs/cgroup/memory.max)"};
+  return m;
+}
+
+uint64_t defaultMemoryBudget() { return std::max<uint64_t>(machineMemory().bytes / 2, kMinimumMemoryBudget); }
+
+uint64_t parseMemoryBudget(const std::string& text, const std::string& what) {
+  const uint64_t bytes = parseByteSize(text, what);
+  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
+  if (bytes < kMinimumMemoryBudget)
+    throw Error(ErrorKind::Usage, what + " " + text + ": below the " + mib(kMinimumMemoryBudget) + " a build needs at least");
+  if (const MachineMemory m = machineMemory(); bytes > m.bytes)
+    throw Error(ErrorKind::Usage, what + " " + text + ": more than " + m.source + ", " + mib(m.bytes));
+  return bytes;
 }
 
 uint64_t parseByteSize(const std::string& text, const std::string& what) {
@@ -427,7 +490,7 @@ const std::vector<std::string>* lastEntry(const Journal& journal, const std::str
 
 // Stage 2: the triangles into bins, unless the bins are there and match
 // the journal (every extent is checked before a tile trusts it).
-std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::vector<std::string>& goodInputs, BuildReport& report) {
+std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::vector<const InputFile*>& goodInputs, BuildReport& report) {
   if (const auto* e = lastEntry(c.planJournal ? *c.planJournal : c.journal, "partition"); e && e->size() >= 5) {
     std::error_code error;
     if (std::filesystem::file_size(c.work.bins(), error) == journalCount((*e)[3], c.work.journal()) && !error) {
@@ -448,8 +511,8 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::v
   c.progress.beginStage("partition", report.triangles, "triangles");
   TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
   std::vector<Triangle> batch;
-  for (const std::string& path : goodInputs) {
-    auto stream = openTriangleStream(path, c.read);
+  for (const InputFile* input : goodInputs) {
+    auto stream = openTriangleStream(*input, c.read);
     while (stream->next(batch, kBatchTriangles) > 0) {
       partitioner.add(batch);
       c.progress.advance(batch.size());
@@ -488,6 +551,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
                                                     parseHex64(e[4], c.work.journal()), journalCount(e[5], c.work.journal()),
                                                     journalCount(e[6], c.work.journal())};
   std::vector<uint64_t> todo;
+  uint64_t reused = 0;  // empty tiles too: the progress counts every tile
   for (uint64_t tile : tiles) {
     if (c.shards > 1 && tile % uint64_t(c.shards) != uint64_t(c.shard)) continue;  // another shard's: not read here
     const auto it = finished.find(tile);
@@ -502,8 +566,13 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
         good = false;
       }
     }
-    if (good) ++report.tilesReused;
-    else todo.push_back(tile);
+    if (!good) {
+      todo.push_back(tile);
+      continue;
+    }
+    ++reused;
+    // The report counts the tiles that hold voxels, and these among them.
+    if (it->second.voxels > 0) ++report.tilesReused;
   }
   if (!c.buildTiles && !todo.empty()) {
     // A merge builds no tile: say which are missing, and whose they are.
@@ -533,7 +602,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
   checkFreeSpace(c.work.root(), 1u << 20, "building the tiles");
   c.progress.beginStage("tiles", tiles.size(), "tiles");
-  c.progress.advance(report.tilesReused);
+  c.progress.advance(reused);
   std::atomic<size_t> next{0};
   std::atomic<bool> failed{false};
   std::mutex finishedLock;
@@ -625,17 +694,22 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
 }
 
 // Stage 5: the file, atomically: it exists whole or not at all.
-void writeStage(const BuildContext& c, const MergedDag& merged, const std::vector<std::string>& goodInputs, BuildReport& report) {
+// The journal says "done" with the file's header checksum and size before
+// the file is renamed into place: a run killed after the rename finds its
+// output finished (finishWrittenBuild), one killed before it writes it again.
+void writeStage(const BuildContext& c, const MergedDag& merged, const std::vector<SourceFile>& sources, BuildReport& report) {
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
   checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20), "writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
-  BuildOptions described = c.options;
-  described.inputs = goodInputs;
-  const uint64_t fileIdentity = writeSvdagLevels(c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
-                   buildMetadata(described, c.grid.depth, c.transform, report.triangles, report.skippedTriangles, report.voxels),
-                   {.flushToDisk = true, .afterSection = [] { crashPoint("write-section"); }});
+  writeSvdagLevels(c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
+                   buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles, report.skippedTriangles, report.voxels),
+                   {.flushToDisk = true,
+                    .afterSection = [] { crashPoint("write-section"); },
+                    .beforeRename = [&](uint64_t headerChecksum, uint64_t bytes) {
+                      c.journal.append({"done", hex64(headerChecksum), std::to_string(bytes)});
+                    }});
+  crashPoint("output-renamed");
   report.fileBytes = std::filesystem::file_size(c.options.output);
-  c.journal.append({"done", hex64(fileIdentity), std::to_string(report.fileBytes)});
   c.progress.advance();
   c.progress.endStage();
 
@@ -654,7 +728,12 @@ BuildReport build(const BuildOptions& options) {
   Progress progress(parseProgressFormat(options.progress));
   const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   const uint64_t budget = options.memoryBudget > 0 ? options.memoryBudget : defaultMemoryBudget();
-  checkOpenFileLimit(threads);
+  // Each input is opened once and read through that descriptor by every
+  // pass (checksum, scan, partition), so that all of them read one file; a
+  // FIFO, a device or a missing file fails here, before any work directory.
+  checkOpenFileLimit(threads, options.inputs.size());
+  std::vector<InputFile> inputs;
+  for (const std::string& path : options.inputs) inputs.emplace_back(path);
   ReadOptions read;
   read.skipBad = options.skipBad;
   read.vertexMemoryBudget = budget / 4;
@@ -662,17 +741,30 @@ BuildReport build(const BuildOptions& options) {
   // The work directory: a rerun of the same build continues; a different
   // build is refused unless --force.
   const bool defaultWork = options.workDir.empty();
-  const std::string workRoot = defaultWork ? options.output + ".work" : options.workDir;
-  WorkDir work(workRoot);
+  WorkDir work(workRootOf(options));
+  Journal journal(work.journal());
+  // A failed build leaves no debris: the default work directory goes when
+  // nothing in it is finished work a rerun would reuse (a --work directory
+  // the user named stays).
+  struct DiscardUnusedWork {
+    const WorkDir& work;
+    const Journal& journal;
+    bool discard;
+    int exceptions = std::uncaught_exceptions();
+    ~DiscardUnusedWork() {
+      if (!discard || std::uncaught_exceptions() <= exceptions || !journal.entries().empty()) return;
+      std::error_code error;
+      fs::remove_all(work.root(), error);
+    }
+  } discardUnusedWork{work, journal, defaultWork};
   read.temporaryDirectory = work.root();
   // What a killed run was writing when it died.
   const fs::path outputPath(options.output);
   if (!options.planOnly) removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
   for (const char* sub : {"", "/bins", "/tiles", "/levels"}) removeStaleTemporaries(work.root() + sub);
-  std::vector<InputFile> inputs;
-  for (const std::string& path : options.inputs) inputs.push_back(describeInput(path));
+  std::vector<uint64_t> checksums;
+  for (const InputFile& input : inputs) checksums.push_back(input.checksum());
   BuildReport report;
-  Journal journal(work.journal());
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
 
   // Stage 1: scan (bounds and counts) unless the journal has it.
@@ -685,26 +777,17 @@ BuildReport build(const BuildOptions& options) {
     journal.clear();
     work.removeArtifacts();
   }
-  auto manifestFor = [&](int tileDepth) { return manifestJson(inputs, options, tileDepth); };
+  auto manifestFor = [&](int tileDepth) { return manifestJson(inputs, checksums, options, tileDepth); };
   SceneScan scan;
   std::vector<std::pair<size_t, std::string>> badInputs;
-  std::vector<std::string> goodInputs;
+  std::vector<const InputFile*> goodInputs;
+  std::vector<std::string> goodPaths;
   int depth = options.depth;
   int tileDepth = options.tileDepth;
   const std::vector<std::string>* scanEntry = nullptr;
-  if (!before.empty()) {
-    auto old = nlohmann::json::parse(before, nullptr, false);
-    auto now = nlohmann::json::parse(manifestFor(0), nullptr, false);
-    if (!old.is_discarded() && old.contains("parameters") && old["parameters"].is_object()) {
-      const auto& oldTile = old["parameters"]["tile_depth"];
-      const int oldTileDepth = oldTile.is_number_integer() ? oldTile.get<int>() : 0;
-      old["parameters"].erase("tile_depth");
-      now["parameters"].erase("tile_depth");
-      if (old == now) {
-        scanEntry = findEntry("scan");
-        if (tileDepth == 0) tileDepth = oldTileDepth;
-      }
-    }
+  if (int oldTileDepth = 0; !before.empty() && sameBuildButTileDepth(before, manifestFor(0), oldTileDepth)) {
+    scanEntry = findEntry("scan");
+    if (tileDepth == 0) tileDepth = oldTileDepth;
   }
   if (scanEntry && scanEntry->size() >= 9) {
     const auto& e = *scanEntry;
@@ -717,11 +800,12 @@ BuildReport build(const BuildOptions& options) {
     for (size_t i = 9; i < e.size(); ++i) badInputs.push_back({journalCount(e[i], work.journal()), "left out (see the first run's report)"});
   } else {
     progress.beginStage("scan", options.inputs.size(), "files");
-    scan = scanScene(options.inputs, read, &progress, options.strict ? nullptr : &badInputs);
+    scan = scanScene(inputs, read, &progress, options.strict ? nullptr : &badInputs);
     progress.endStage();
   }
-  for (size_t i = 0; i < options.inputs.size(); ++i)
-    if (std::none_of(badInputs.begin(), badInputs.end(), [&](const auto& b) { return b.first == i; })) goodInputs.push_back(options.inputs[i]);
+  for (size_t i = 0; i < inputs.size(); ++i)
+    if (std::none_of(badInputs.begin(), badInputs.end(), [&](const auto& b) { return b.first == i; }))
+      goodInputs.push_back(&inputs[i]), goodPaths.push_back(inputs[i].path());
   for (const auto& b : badInputs) report.skippedInputs.push_back(b.second);
 
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
@@ -747,6 +831,7 @@ BuildReport build(const BuildOptions& options) {
     for (const auto& b : badInputs) e.push_back(std::to_string(b.first));
     journal.append(e);
   }
+  crashPoint("scan-done");
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;
   report.depth = depth;
@@ -771,8 +856,9 @@ BuildReport build(const BuildOptions& options) {
     }
     report.tiles = jobs.size();
     // Tile t is built by shard t mod N of `svodag tile --shard I/N`.
+    checkUnchanged(inputs, work);
     writeText(work.root() + "/plan.json", nlohmann::json{{"tile_jobs", report.tiles}, {"depth", depth}, {"tile_depth", tileDepth},
-                                                          {"inputs", goodInputs}, {"tiles", jobs}}
+                                                          {"inputs", goodPaths}, {"tiles", jobs}}
                                               .dump() + "\n");
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.peakResidentBytes = currentMemoryUse().peak;
@@ -781,14 +867,11 @@ BuildReport build(const BuildOptions& options) {
   }
   const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report);
   const MergedDag merged = mergeStage(context, tileFiles, report);
-  writeStage(context, merged, goodInputs, report);
-
-  if (defaultWork && !options.keepWork) {
-    std::error_code error;
-    std::filesystem::remove_all(work.root(), error);
-  } else if (!options.keepWork) {
-    work.removeArtifacts();
-  }
+  checkUnchanged(inputs, work);
+  std::vector<SourceFile> goodSources;
+  for (const InputFile* input : goodInputs) goodSources.push_back({input->path(), input->bytes()});
+  writeStage(context, merged, goodSources, report);
+  cleanUpWork(work, defaultWork, options.keepWork);
   report.peakResidentBytes = currentMemoryUse().peak;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   progress.finish(nlohmann::json{{"output", options.output}, {"triangles", report.triangles}, {"depth", depth}, {"tile_depth", tileDepth},
@@ -796,6 +879,44 @@ BuildReport build(const BuildOptions& options) {
                                  {"file_bytes", report.fileBytes}, {"tiles", report.tiles}, {"tiles_reused", report.tilesReused},
                                  {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}
                       .dump());
+  return report;
+}
+
+std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
+  const bool defaultWork = options.workDir.empty();
+  const std::string workRoot = workRootOf(options);
+  std::error_code error;
+  if (!fs::exists(workRoot + "/manifest.json", error) || !fs::exists(workRoot + "/journal", error)) return std::nullopt;
+  const WorkDir work(workRoot);
+  const Journal journal(work.journal());
+  const auto* done = lastEntry(journal, "done");
+  const auto* scan = lastEntry(journal, "scan");
+  if (!done || done->size() != 3 || !scan || scan->size() < 9) return std::nullopt;
+  BuildReport report;
+  try {
+    // The output, checked in full, is the file the journal says this build wrote ...
+    const SvdagFile file = SvdagFile::open(options.output);
+    const SvdagContents& c = file.contents();
+    if (hex64(c.headerChecksum) != (*done)[1] || std::to_string(c.fileBytes) != (*done)[2]) return std::nullopt;
+    report.voxels = c.voxelCount;
+    report.fileBytes = c.fileBytes;
+    report.depth = c.dag.depth;
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+  // ... and the work directory is this build's: the same inputs, as they are now, and parameters.
+  std::vector<InputFile> inputs;
+  std::vector<uint64_t> checksums;
+  for (const std::string& path : options.inputs) inputs.emplace_back(path);
+  for (const InputFile& input : inputs) checksums.push_back(input.checksum());
+  int oldTileDepth = 0;
+  if (!sameBuildButTileDepth(readText(work.manifest()), manifestJson(inputs, checksums, options, 0), oldTileDepth)) return std::nullopt;
+  report.triangles = journalCount((*scan)[1], work.journal());
+  report.skippedTriangles = journalCount((*scan)[2], work.journal());
+  for (size_t i = 9; i < scan->size(); ++i)
+    if (const uint64_t index = journalCount((*scan)[i], work.journal()); index < options.inputs.size())
+      report.skippedInputs.push_back(options.inputs[index] + ": left out (see the first run's report)");
+  cleanUpWork(work, defaultWork, options.keepWork);
   return report;
 }
 
@@ -911,7 +1032,7 @@ BuildReport buildShard(const ShardOptions& s) {
   for (const char* sub : {"/bins", "/tiles"}) removeStaleTemporaries(p.work->root() + sub);
   Progress progress(parseProgressFormat(s.progress));
   const BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
-  const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
+  const std::unique_ptr<TriangleBins> bins = partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   tileStage(c, *bins, p.report);
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -937,10 +1058,10 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   p.options.output = m.output;
   Progress progress(parseProgressFormat(m.progress));
   const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
-  const std::unique_ptr<TriangleBins> bins = partitionStage(c, p.goodInputs, p.report);
+  const std::unique_ptr<TriangleBins> bins = partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);
   const MergedDag merged = mergeStage(c, tileFiles, p.report);
-  writeStage(c, merged, p.goodInputs, p.report);
+  writeStage(c, merged, sourcesAt(p.goodInputs), p.report);
   if (!m.keepWork) p.work->removeArtifacts();
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -951,11 +1072,14 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
 }
 
 uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName) {
+  // OpenVDB opens the file by its path: checked here first, so that a FIFO
+  // or a device is refused rather than waited on or read forever.
+  const InputFile input(vdbPath);
   const ImportedVolume volume = importVdb(vdbPath, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName));
   const nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
-      {"sources", describeSources({vdbPath})},
+      {"sources", describeSources({{vdbPath, input.bytes()}})},
       {"parameters", {{"depth", volume.voxels.depth}, {"voxel_size", volume.transform.voxelSize}, {"openvdb_grid", volume.gridName}}},
       {"statistics", {{"voxels", volume.voxels.voxelCount()}}},
   };

@@ -6,6 +6,7 @@
 // an interrupted build resumes. buildInMemory() is the same job without
 // tiles, kept as the reference the tiled build must equal byte for byte.
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -64,7 +65,7 @@ struct BuildReport {
   uint64_t candidatePairs = 0;
   uint64_t exactTests = 0;
   uint64_t tiles = 0;          // non-empty tiles
-  uint64_t tilesReused = 0;    // found finished in the work directory
+  uint64_t tilesReused = 0;    // of `tiles`, those found finished in the work directory
   uint64_t tilesBuilt = 0;     // built by this run (empty ones included)
   int tileDepth = 0;
   int tileThreads = 0;         // tiles built at once
@@ -77,12 +78,32 @@ struct BuildReport {
 };
 
 BuildReport build(const BuildOptions& options);
+// The output of `options` exists: when its work directory says this same
+// build wrote it (the journal's "done" names the file's header checksum and
+// size; the manifest, the same inputs and parameters), a run was killed
+// after the file was renamed into place and before it cleaned up. Cleans up
+// as that run would have and returns what the journal and the file say;
+// nothing when the output is anything else (the caller refuses to replace it).
+std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options);
 BuildReport buildInMemory(const BuildOptions& options);
 BuildReport buildShard(const ShardOptions& options);
 BuildReport mergePlanned(const MergePlanOptions& options);
 
-// Half of the machine's memory, or of the cgroup's limit when lower.
+// The memory the build may use at most: the machine's, or the cgroup's
+// limit when lower; `source` says which, for messages.
+struct MachineMemory {
+  uint64_t bytes = 0;
+  std::string source;
+};
+MachineMemory machineMemory();
+// The smallest budget a build is given: the partition's buffer, the
+// vertices and a tile of the smallest depth fit in it.
+constexpr uint64_t kMinimumMemoryBudget = uint64_t{64} << 20;
+// Half of machineMemory(), and at least kMinimumMemoryBudget.
 uint64_t defaultMemoryBudget();
+// --memory: parseByteSize, then refused below kMinimumMemoryBudget and
+// above machineMemory(), naming the bound (Error Usage).
+uint64_t parseMemoryBudget(const std::string& text, const std::string& what);
 // "512M", "2G", "1.5G", "1048576" -> bytes (K, M, G, T are powers of 1024).
 uint64_t parseByteSize(const std::string& text, const std::string& what);
 // The tile depth for a grid depth, a memory budget and thread count.

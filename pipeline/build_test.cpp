@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "formats/mesh/mesh.h"
 #include "formats/svdag.h"
+#include "pipeline/partition.h"
 
 namespace svodag {
 
@@ -123,6 +124,44 @@ TEST(Build, BadInputLeavesNoOutput) {
   EXPECT_THROW(buildInMemory(optionsFor({in}, out, 6)), Error);
   EXPECT_FALSE(std::filesystem::exists(out));
   std::filesystem::remove(in);
+}
+
+TEST(Build, PartitionBufferTakesWhatItUsesNotItsShare) {
+  // A share far beyond any machine's memory: reserved up front it threw
+  // bad_alloc; grown as the triangles come, a few triangles take little.
+  const std::string bins = scratch("share.bins");
+  TrianglePartitioner partitioner(TileGrid{6, 3}, WorldTransform{}, BinBy::Tile, bins, uint64_t{1} << 62);
+  const std::vector<Triangle> triangles(5000, Triangle{{{1, 1, 1}, {9, 1, 1}, {1, 9, 1}}});
+  partitioner.add(triangles);
+  const PartitionSummary summary = partitioner.finish();
+  EXPECT_EQ(summary.triangles, 5000u);
+  const TriangleBins read(bins);
+  uint64_t records = 0;
+  for (uint64_t bin : read.bins()) records += read.triangles(bin);
+  EXPECT_EQ(records, summary.records);
+  EXPECT_GE(records, 5000u);
+  std::filesystem::remove(bins);
+}
+
+TEST(Build, MemoryBudgetHasAFloorAndACeiling) {
+  EXPECT_EQ(parseMemoryBudget("64M", "--memory"), kMinimumMemoryBudget);
+  try {
+    parseMemoryBudget("1", "--memory");
+    ADD_FAILURE() << "--memory 1 was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_EQ(std::string(e.what()), "--memory 1: below the 64 MiB a build needs at least");
+  }
+  EXPECT_THROW(parseMemoryBudget("63M", "--memory"), Error);
+  const uint64_t machine = machineMemory().bytes;
+  EXPECT_EQ(parseMemoryBudget(std::to_string(machine), "--memory"), machine);
+  try {
+    parseMemoryBudget(std::to_string(machine + 1), "--memory");
+    ADD_FAILURE() << "more than the machine's memory was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find(": more than " + machineMemory().source), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace svodag

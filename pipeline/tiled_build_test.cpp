@@ -183,7 +183,7 @@ TEST_F(TiledBuild, ResumeKeepsGoodTilesAndRebuildsCorruptOnes) {
   const BuildReport second = build(o);
   EXPECT_EQ(bytesOf(o.output), expected);
   EXPECT_EQ(second.tilesBuilt, 2u) << "all but the two damaged tiles are kept";
-  EXPECT_EQ(second.tilesReused + 2, first.tilesBuilt);
+  EXPECT_EQ(second.tilesReused + 2, first.tiles) << "reused counts the tiles that hold voxels, as tiles does";
   EXPECT_EQ(second.tiles, first.tiles);
 }
 

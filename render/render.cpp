@@ -163,12 +163,10 @@ Scene parseScene(const std::string& text, const std::string& name, const std::st
 }
 
 Scene readScene(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(ErrorKind::Io, path + ": cannot open the scene");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw Error(ErrorKind::Io, path + ": cannot read the scene");
-  return parseScene(text.str(), path, std::filesystem::path(path).parent_path().string());
+  const InputFile file(path);  // a FIFO or a device is refused, not waited on or read forever
+  std::string text;
+  readDescriptorInChunks(file.fd(), path, [&](const char* data, size_t bytes) { text.append(data, bytes); });
+  return parseScene(text, path, std::filesystem::path(path).parent_path().string());
 }
 
 // --- framing -----------------------------------------------------------------

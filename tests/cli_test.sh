@@ -78,6 +78,18 @@ set -e
 [ $code -eq 3 ] || fail "bad mesh exited $code"
 grep -q "bad.off:6: face 0: vertex index 9 out of range (3 vertices)" "$work/err" || fail "unclear mesh error: $(cat "$work/err")"
 [ ! -e "$work/x.svdag" ] || fail "a failed build left an output"
+[ ! -e "$work/x.svdag.work" ] || fail "a failed build left its default work directory: $(ls -R "$work/x.svdag.work")"
+# the same with a --work directory the user named: that one stays
+set +e
+"$svodag" build "$work/bad.off" -o "$work/x.svdag" --depth 5 --work "$work/named.work" 2>/dev/null; code=$?
+set -e
+[ $code -eq 3 ] && [ -d "$work/named.work" ] && [ ! -e "$work/x.svdag" ] || fail "a failed build with --work: exit $code, $(ls "$work")"
+# a refused option (found only once the bounds are known) leaves nothing either
+set +e
+"$svodag" build "$mesh" -o "$work/x.svdag" --depth 5 --tile-depth 7 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q -- "--tile-depth 7: must lie in" "$work/err" || fail "--tile-depth deeper than the grid: exit $code, $(cat "$work/err")"
+[ ! -e "$work/x.svdag" ] && [ ! -e "$work/x.svdag.work" ] || fail "a refused option left debris: $(ls "$work")"
 # --skip-bad drops the bad triangle, says so, and builds the rest
 printf 'OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 1 9\n' >"$work/one-bad.off"
 "$svodag" build "$work/one-bad.off" -o "$work/skipped.svdag" --depth 5 --skip-bad 2>"$work/err" || fail "--skip-bad build failed: $(cat "$work/err")"
@@ -120,6 +132,13 @@ set -e
 tail -2 "$work/err" | grep -q "1 of 3 inputs failed" || fail "--each does not sum up the failures: $(cat "$work/err")"
 [ "$(levels "$work/each/good.svdag")" = "$(levels "$work/a.svdag")" ] || fail "--each built a different DAG"
 
+# A rerun that finds every tile finished counts each once: the tiles that
+# hold voxels, all of them reused (empty tiles were counted as reused too)
+"$svodag" build "$mesh" -o "$work/again.svdag" --depth 8 --work "$work/again.work" --keep-work 2>/dev/null
+"$svodag" build "$mesh" -o "$work/again.svdag" --depth 8 --work "$work/again.work" --keep-work --force 2>"$work/err"
+counts=$(sed -n 's/.* \([0-9]*\) tiles of depth [0-9]* (\([0-9]*\) reused).*/\1 \2/p' "$work/err")
+[ -n "$counts" ] && [ "${counts% *}" = "${counts#* }" ] || fail "a rerun over finished tiles: tiles and reused are '$counts': $(cat "$work/err")"
+
 # --progress json: one JSON object per line, stages in order, a final summary
 "$svodag" build "$mesh" -o "$work/p.svdag" --depth 8 --progress json 2>"$work/progress"
 /usr/bin/python3 - "$work/progress" <<'PY' || fail "--progress json"
@@ -138,6 +157,49 @@ set +e
 (ulimit -n 12; "$svodag" build "$mesh" -o "$work/few.svdag" --depth 6 --threads 2 2>"$work/err"); code=$?
 set -e
 [ $code -eq 2 ] && grep -q "ulimit -n is 12" "$work/err" || fail "ulimit -n 12: exit $code, $(cat "$work/err")"
+
+# --memory: refused below the floor a build needs and above the machine's
+# memory (or the cgroup's limit), naming the bound; nothing is left behind
+set +e
+"$svodag" build "$mesh" -o "$work/x.svdag" --depth 6 --memory 1 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q -- "--memory 1: below the 64 MiB a build needs at least" "$work/err" || fail "--memory 1: exit $code, $(cat "$work/err")"
+set +e
+"$svodag" build "$mesh" -o "$work/x.svdag" --depth 6 --memory 4000T 2>"$work/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -Eq -- "--memory 4000T: more than (this machine's memory|the memory limit of this cgroup).*, [0-9]+ MiB" "$work/err" ||
+  fail "--memory 4000T: exit $code, $(cat "$work/err")"
+[ ! -e "$work/x.svdag" ] && [ ! -e "$work/x.svdag.work" ] || fail "a refused --memory left debris: $(ls "$work")"
+"$svodag" build "$mesh" -o "$work/floor.svdag" --depth 6 --memory 64M 2>"$work/err" || fail "--memory 64M (the floor): $(cat "$work/err")"
+
+# Files that are not regular are refused at once by every command that
+# reads a file, naming what they are: a FIFO would block in open(), a
+# device would be read forever (timeout is only a safety net here)
+mkfifo "$work/fifo.ply" "$work/fifo.json"
+refused() {  # FILE KIND COMMAND...: exit 5, "FILE: not a regular file (KIND)"
+  local file=$1 kind=$2
+  shift 2
+  set +e
+  timeout 60 "$svodag" "$@" 2>"$work/err"; code=$?
+  set -e
+  [ $code -eq 5 ] && grep -qF "$file: not a regular file ($kind)" "$work/err" || fail "$* (${kind}): exit $code, $(cat "$work/err")"
+}
+for pair in "$work/fifo.ply|a FIFO" "/dev/zero|a character device" "$work|a directory"; do
+  file=${pair%|*} kind=${pair#*|}
+  refused "$file" "$kind" build "$file" -o "$work/x.svdag" --depth 5
+  refused "$file" "$kind" build "$mesh" "$file" -o "$work/x.svdag" --depth 5
+  refused "$file" "$kind" plan "$file" --work "$work/plan.work" --depth 5
+  refused "$file" "$kind" info "$file"
+  refused "$file" "$kind" verify "$file"
+  refused "$file" "$kind" stats "$file"
+  refused "$file" "$kind" render "$file" -o "$work/x.png"
+  refused "$file" "$kind" export --vdb "$file" "$work/x.vdb"
+  refused "$file" "$kind" import --vdb "$file" -o "$work/x.svdag"
+  refused "$file" "$kind" convert "$file" -o "$work/x.ply"
+done
+refused "$work/fifo.json" "a FIFO" render "$work/fifo.json" -o "$work/x.png"
+[ ! -e "$work/x.svdag" ] && [ ! -e "$work/x.svdag.work" ] && [ ! -e "$work/x.png" ] || fail "a refused input left debris: $(ls "$work")"
+rm -f "$work/fifo.ply" "$work/fifo.json"
 
 # render: a PNG of the file, only primary rays traced
 "$svodag" render "$work/a.svdag" -o "$work/a.png" --width 96 --height 64 2>"$work/err" || fail "render: $(cat "$work/err")"

@@ -14,8 +14,12 @@ trap 'rm -rf "$dir"' EXIT
 fail() { echo "resume_test: FAIL: $*" >&2; exit 1; }
 args=(build "$mesh" --depth 10 --tile-depth 6 --threads 2 --memory 64M --progress none)
 
-"$svodag" "${args[@]}" -o "$dir/reference.svdag" 2>/dev/null
+"$svodag" "${args[@]}" -o "$dir/reference.svdag" --work "$dir/reference.work" --keep-work 2>/dev/null
 "$svodag" verify "$dir/reference.svdag" >/dev/null
+# The report counts the tiles that hold voxels (and the reused among them);
+# a few tiles get triangles but no voxels.
+empty=$(awk '$1 == "tile" && $3 == 0' "$dir/reference.work/journal" | wc -l)
+rm -rf "$dir/reference.work"
 
 # 805 tiles, 9 merged levels below the root and 10 file sections for this mesh.
 points=(
@@ -51,7 +55,7 @@ for point in "${points[@]}"; do
   # It resumed, rather than starting over: finished tiles were kept.
   reused=$(sed -n 's/.*(\([0-9]*\) reused).*/\1/p' "$dir/err")
   case $point in
-    tile-journaled:*) [ "$reused" -ge "${point#*:}" ] || fail "$point: only $reused tiles reused" ;;
+    tile-journaled:*) [ "$reused" -ge $((${point#*:} - empty)) ] || fail "$point: only $reused tiles reused ($empty tiles are empty)" ;;
     merge-level:*|write-section:*) [ "$reused" -ge 805 ] || fail "$point: only $reused tiles reused (805 hold voxels)" ;;
   esac
   ls "$dir" "$work" 2>/dev/null | grep -q 'tmp-' && fail "$point: a temporary file was left behind"
@@ -85,5 +89,73 @@ printf 'x' >>"$dir/mesh.ply"
 set -e
 [ $code -eq 2 ] || fail "a changed input: exited $code"
 grep -q 'inputs\[0\].bytes' "$dir/err" || { cat "$dir/err" >&2; fail "the refusal does not say the input's size changed"; }
+
+# Killed after the output is renamed into place, before the clean-up: the
+# same command again finds the journal's "done" and an output that matches
+# it (header checksum and size), cleans up and exits 0; with the default
+# work directory and with a named one.
+out="$dir/renamed.svdag"
+for work in "" "$dir/renamed.work"; do
+  rm -rf "$out" "$out.work" "$dir/renamed.work"
+  workArgs=()
+  [ -n "$work" ] && workArgs=(--work "$work")
+  set +e
+  SVODAG_CRASH_AT=output-renamed:1 "$svodag" "${args[@]}" -o "$out" "${workArgs[@]}" 2>/dev/null; code=$?
+  set -e
+  [ $code -eq 137 ] && cmp -s "$out" "$dir/reference.svdag" || fail "output-renamed (work '$work'): exit $code, or the output is not whole"
+  "$svodag" "${args[@]}" -o "$out" "${workArgs[@]}" 2>"$dir/err" || { cat "$dir/err" >&2; fail "output-renamed (work '$work'): the rerun failed"; }
+  grep -q "renamed.svdag: written already by this build" "$dir/err" || fail "output-renamed: the rerun says: $(cat "$dir/err")"
+  cmp -s "$out" "$dir/reference.svdag" || fail "output-renamed: the output changed"
+  if [ -z "$work" ]; then
+    [ ! -e "$out.work" ] || fail "output-renamed: the default work directory is still there"
+  else
+    [ -z "$(find "$work/bins" "$work/tiles" "$work/levels" -type f)" ] || fail "output-renamed: bins, tiles or levels are still in $work"
+  fi
+done
+# Another build whose output is there is still refused.
+set +e
+"$svodag" build "$mesh" --depth 9 --progress none -o "$out" --work "$dir/renamed.work" 2>"$dir/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q "exists already; give --force" "$dir/err" || fail "another build over an existing output: exit $code, $(cat "$dir/err")"
+
+# An input saved over during the build, by a rename (as editors and
+# exporters save) or in place, fails the build before anything is written,
+# naming the file; the work directory stays. The build is held (SIGSTOP)
+# at a known point between the scan and the partition while the file changes.
+held() {  # COMMAND...: builds held.ply, held at scan-done while COMMAND runs
+  rm -rf "$dir/held.svdag" "$dir/held.svdag.work"
+  cp "$mesh" "$dir/held.ply"
+  touch -d 2001-01-01 "$dir/held.ply"  # any write now moves its mtime
+  SVODAG_STOP_AT=scan-done:1 "$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --threads 2 --progress none \
+    -o "$dir/held.svdag" 2>"$dir/err" &
+  local pid=$!
+  until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
+    kill -0 "$pid" 2>/dev/null || fail "held: the build ended before it was held after the scan: $(cat "$dir/err")"
+    sleep 0.02
+  done
+  "$@"
+  kill -CONT "$pid"
+  set +e
+  wait "$pid"; code=$?
+  set -e
+}
+replace() { cp "$(dirname "$0")/corpus/mesh/valid-binary-le.ply" "$dir/new.ply" && mv "$dir/new.ply" "$dir/held.ply"; }
+header=$(grep -abo end_header "$mesh" | head -1 | cut -d: -f1)
+overwrite() { printf 'B' | dd of="$dir/held.ply" bs=1 seek=$((header + 11 + 3)) conv=notrunc status=none; }  # a vertex's x
+for change in "replace|it was replaced: its path names another file now" "overwrite|it was modified"; do
+  held "${change%%|*}"
+  [ $code -eq 3 ] && grep -qF "held.ply: changed during the build (${change#*|}); nothing was written" "$dir/err" ||
+    fail "${change%%|*} during the build: exit $code, $(cat "$dir/err")"
+  [ ! -e "$dir/held.svdag" ] || fail "${change%%|*} during the build: an output was written"
+  [ -s "$dir/held.svdag.work/journal" ] || fail "${change%%|*} during the build: the work directory is gone"
+done
+# The same command again refuses the work directory made for the old file;
+# --force builds the file as it is now.
+set +e
+"$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --progress none -o "$dir/held.svdag" 2>"$dir/err"; code=$?
+set -e
+[ $code -eq 2 ] && grep -q "inputs\[0\]" "$dir/err" || fail "the rerun after a change: exit $code, $(cat "$dir/err")"
+"$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --progress none -o "$dir/held.svdag" --force 2>/dev/null
+"$svodag" verify "$dir/held.svdag" >/dev/null
 
 echo "resume_test: $killed interrupted builds resumed to identical bytes"

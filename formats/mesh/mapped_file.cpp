@@ -13,37 +13,34 @@
 namespace svodag {
 
 MappedFile::MappedFile(const MeshSource& source) {
-  if (!source.bytes) {
-    map(source.path);
-    return;
+  if (source.bytes) {
+    data_ = source.bytes->empty() ? "" : source.bytes->data();
+    size_ = source.bytes->size();
+  } else if (source.fd >= 0) {
+    map(source.fd, source.path);
+  } else {
+    struct stat st {};
+    const int fd = openRegularFile(source.path, st);
+    try {
+      map(fd, source.path);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
+    ::close(fd);  // the mapping keeps the file open
   }
-  data_ = source.bytes->empty() ? "" : source.bytes->data();
-  size_ = source.bytes->size();
 }
 
-void MappedFile::map(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throwIoError(path, "cannot open for reading", errno);
+void MappedFile::map(int fd, const std::string& path) {
   struct stat st {};
-  if (::fstat(fd, &st) != 0) {
-    const int err = errno;
-    ::close(fd);
-    throwIoError(path, "cannot read", err);
-  }
-  if (!S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": cannot read: not a regular file");
-  }
+  if (::fstat(fd, &st) != 0) throwIoError(path, "cannot read", errno);
   size_ = static_cast<uint64_t>(st.st_size);
   if (size_ == 0) {
-    ::close(fd);
     data_ = "";  // mmap refuses a zero length; an empty view parses the same
     return;
   }
   void* mapped = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
-  const int err = errno;
-  ::close(fd);  // the mapping keeps the file open
-  if (mapped == MAP_FAILED) throwIoError(path, "cannot map for reading", err);
+  if (mapped == MAP_FAILED) throwIoError(path, "cannot map for reading", errno);
   data_ = static_cast<const char*>(mapped);
   mapped_ = true;
   ::madvise(mapped, size_, MADV_SEQUENTIAL);

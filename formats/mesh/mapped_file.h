@@ -10,12 +10,13 @@
 
 namespace svodag {
 
-// What a reader reads: the file at `path`, or - when `bytes` is set - bytes
+// What a reader reads: the file at `path` (or open as `fd`), or - when `bytes` is set - bytes
 // already in memory (the fuzzer's input), which messages name as `path`. The
 // bytes are not copied and must outlive the reader.
 struct MeshSource {
   std::string path;
   std::optional<std::string_view> bytes;
+  int fd = -1;  // an open descriptor of the file (InputFile), read instead of opening `path`
 };
 
 class MappedFile {
@@ -39,7 +40,7 @@ class MappedFile {
 
  private:
   static constexpr uint64_t kReleaseStep = uint64_t{64} << 20;
-  void map(const std::string& path);
+  void map(int fd, const std::string& path);
   void release(const char* p);
 
   const char* data_ = nullptr;

@@ -5,6 +5,7 @@
 #include <cctype>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/mesh/readers.h"
 
 namespace svodag {
@@ -26,6 +27,10 @@ MeshFormat meshFormatOf(const std::string& path) {
 
 std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options) {
   return openMeshStream(MeshSource{path, std::nullopt}, options);
+}
+
+std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file, const ReadOptions& options) {
+  return openMeshStream(MeshSource{file.path(), std::nullopt, file.fd()}, options);
 }
 
 std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source, const ReadOptions& options) {
