@@ -89,6 +89,7 @@ InputFile& InputFile::operator=(InputFile&& other) noexcept {
   std::swap(mtimeNs_, other.mtimeNs_);
   std::swap(device_, other.device_);
   std::swap(inode_, other.inode_);
+  std::swap(firstChecksum_, other.firstChecksum_);
   return *this;
 }
 
@@ -100,7 +101,9 @@ uint64_t InputFile::checksum() const {
   std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
   XXH3_64bits_reset(state.get());
   readDescriptorInChunks(fd_, path_, [&](const char* data, size_t bytes) { XXH3_64bits_update(state.get(), data, bytes); });
-  return XXH3_64bits_digest(state.get());
+  const uint64_t sum = XXH3_64bits_digest(state.get());
+  if (!firstChecksum_) firstChecksum_ = sum;
+  return sum;
 }
 
 std::string InputFile::changeSinceOpened() const {
@@ -112,6 +115,11 @@ std::string InputFile::changeSinceOpened() const {
   struct stat atPath{};
   if (::stat(path_.c_str(), &atPath) != 0) return "it was removed or renamed";
   if (uint64_t(atPath.st_dev) != device_ || uint64_t(atPath.st_ino) != inode_) return "it was replaced: its path names another file now";
+  // Written in place with its size and time kept: only its bytes tell.
+  if (firstChecksum_) {
+    const uint64_t first = *firstChecksum_;
+    if (const uint64_t now = checksum(); now != first) return "its bytes changed: XXH3 " + hex64(first) + " when opened, " + hex64(now) + " now";
+  }
   return "";
 }
 

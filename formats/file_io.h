@@ -5,6 +5,7 @@
 // temporary file is removed and the target is untouched.
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -44,7 +45,8 @@ class InputFile {
   // XXH3-64 of its bytes, read through the descriptor.
   uint64_t checksum() const;
   // How the file differs from when it was opened ("" when it does not): its
-  // size or modification time changed, or its path names another file now.
+  // size or modification time changed, its path names another file now, or
+  // (when checksum() was taken) its bytes are not those it summed first.
   std::string changeSinceOpened() const;
 
  private:
@@ -53,6 +55,7 @@ class InputFile {
   uint64_t bytes_ = 0;
   int64_t mtimeNs_ = 0;
   uint64_t device_ = 0, inode_ = 0;
+  mutable std::optional<uint64_t> firstChecksum_;
 };
 
 // Reads a whole file front to back in 1 MiB chunks, calling `use` on each;

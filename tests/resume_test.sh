@@ -142,9 +142,11 @@ held() {  # COMMAND...: builds held.ply, held at scan-done while COMMAND runs
 replace() { cp "$(dirname "$0")/corpus/mesh/valid-binary-le.ply" "$dir/new.ply" && mv "$dir/new.ply" "$dir/held.ply"; }
 header=$(grep -abo end_header "$mesh" | head -1 | cut -d: -f1)
 overwrite() { printf 'B' | dd of="$dir/held.ply" bs=1 seek=$((header + 11 + 3)) conv=notrunc status=none; }  # a vertex's x
-for change in "replace|it was replaced: its path names another file now" "overwrite|it was modified"; do
+overwriteKeepingTime() { overwrite && touch -d 2001-01-01 "$dir/held.ply"; }
+for change in "replace|it was replaced: its path names another file now" "overwrite|it was modified" \
+              "overwriteKeepingTime|its bytes changed: XXH3 "; do
   held "${change%%|*}"
-  [ $code -eq 3 ] && grep -qF "held.ply: changed during the build (${change#*|}); nothing was written" "$dir/err" ||
+  [ $code -eq 3 ] && grep -qF "held.ply: changed during the build (${change#*|}" "$dir/err" && grep -q "; nothing was written" "$dir/err" ||
     fail "${change%%|*} during the build: exit $code, $(cat "$dir/err")"
   [ ! -e "$dir/held.svdag" ] || fail "${change%%|*} during the build: an output was written"
   [ -s "$dir/held.svdag.work/journal" ] || fail "${change%%|*} during the build: the work directory is gone"
