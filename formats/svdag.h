@@ -8,6 +8,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/dag.h"
@@ -27,6 +28,12 @@ struct SvdagContents {
   uint64_t headerChecksum = 0;
 };
 
+// Empty when `text` may be a .svdag's metadata (docs/format.md, section 6):
+// UTF-8 without NUL, one JSON object with only whitespace after it, within
+// the size, depth and item limits of svdag_layout.h; otherwise the fault.
+// The reader and the writer both hold the metadata to it.
+std::string metadataFault(std::string_view text);
+
 // Validates `bytes` as a .svdag file; `name` is used in error messages.
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name);
 
@@ -34,6 +41,10 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 class SvdagFile {
  public:
   static SvdagFile open(const std::string& path);
+  // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
+  // bytes validated are those of the inode the caller opened, whatever
+  // happens to its path; `name` names it in errors.
+  static SvdagFile openDescriptor(int fd, const std::string& name);
   SvdagFile(SvdagFile&&) noexcept;
   SvdagFile& operator=(SvdagFile&&) noexcept;
   ~SvdagFile();

@@ -1071,15 +1071,11 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   return p.report;
 }
 
-uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName) {
-  // OpenVDB opens the file by its path: checked here first, so that a FIFO
-  // or a device is refused rather than waited on or read forever.
-  const InputFile input(vdbPath);
-  const ImportedVolume volume = importVdb(vdbPath, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName));
+uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vdbPath, const std::string& output) {
   const nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
-      {"sources", describeSources({{vdbPath, input.bytes()}})},
+      {"sources", describeSources(sourcesAt({vdbPath}))},
       {"parameters", {{"depth", volume.voxels.depth}, {"voxel_size", volume.transform.voxelSize}, {"openvdb_grid", volume.gridName}}},
       {"statistics", {{"voxels", volume.voxels.voxelCount()}}},
   };

@@ -3,8 +3,10 @@
 // from axis-aligned, 45 degree and diagonal views; shadows and ambient
 // occlusion where they must be and nowhere else; only the effects a scene
 // lists are traced; scene files are checked key by key.
+#include "render/image_file.h"
 #include "render/render.h"
 
+#include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -192,6 +194,7 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     }
     uint64_t bytes() const override { return inner.bytes(); }
     const VoxelBox& bounds() const override { return inner.bounds(); }
+    const VoxelBox& occupied() const override { return inner.occupied(); }
   };
   std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
   addScatteredVoxels(solids, 11, 200);
@@ -411,6 +414,68 @@ TEST(Render, ScenesAreReadKeyByKey) {
   EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
             "scene.json: camera.up[2]: expected a number");
   EXPECT_NE(error(R"({"dag": "a.svdag",)").find("scene.json: not JSON: byte"), std::string::npos);
+}
+
+TEST(Render, AFitCameraFramesOneBrickAlikeAtEveryDepth) {
+  // One full 4^3 brick off the grid's centre: the fit camera frames the
+  // voxels, not cubes of 1/128 of the grid (which left it a few pixels at
+  // depth 12 and none from depth 16 on).
+  std::vector<uint64_t> hits;
+  for (const int depth : {8, 12, 16, 20}) {
+    const int64_t quarter = int64_t{1} << (depth - 2);
+    const Solid brick{{quarter + 4, 2 * quarter + 8, 12}, {quarter + 8, 2 * quarter + 12, 16}};
+    const Dag dag = dagOf(depth, {brick});
+    const auto tracer = makeDagTracer(dag.view());
+    EXPECT_EQ(tracer->occupied().lo, brick.lo) << depth;
+    EXPECT_EQ(tracer->occupied().hi, brick.hi) << depth;
+    Scene scene;
+    scene.width = scene.height = 64;
+    RenderStats stats;
+    const Image image = render(*tracer, WorldTransform{}, scene, &stats);
+    EXPECT_EQ(uint64_t(std::count(image.alpha.begin(), image.alpha.end(), 1.0f)), stats.hits) << depth;
+    hits.push_back(stats.hits);
+  }
+  // The brick fills about a third of the picture at every depth; the views
+  // differ only in rounding (the same geometry, moved).
+  for (size_t i = 0; i < hits.size(); ++i) {
+    EXPECT_GT(hits[i], 64u * 64u / 4) << "depth " << 8 + 4 * i;
+    EXPECT_NEAR(double(hits[i]), double(hits[0]), 0.01 * double(hits[0])) << "depth " << 8 + 4 * i;
+  }
+}
+
+TEST(Render, ExrColourIsPremultipliedByCoverage) {
+  // OpenEXR's colour is premultiplied: where A = 0 it must be 0, or
+  // compositing the picture over a plate adds the background to it.
+  const Dag dag = dagOf(5, {{{8, 8, 8}, {24, 24, 24}}});
+  const auto tracer = makeDagTracer(dag.view());
+  Scene scene;
+  scene.width = scene.height = 32;
+  const Image image = render(*tracer, WorldTransform{}, scene);
+  const auto dir = std::filesystem::temp_directory_path() / ("svodag-exr-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "a.exr").string();
+  writeImage(image, path);
+  auto in = OIIO::ImageInput::open(path);
+  ASSERT_TRUE(in) << OIIO::geterror();
+  const OIIO::ImageSpec& spec = in->spec();
+  ASSERT_EQ(spec.nchannels, 8);
+  EXPECT_EQ(spec.alpha_channel, 3);
+  std::vector<float> channels(size_t(spec.width) * size_t(spec.height) * 8);
+  ASSERT_TRUE(in->read_image(0, 0, 0, 8, OIIO::TypeDesc::FLOAT, channels.data())) << in->geterror();
+  in->close();
+  std::filesystem::remove_all(dir);
+  size_t covered = 0, empty = 0;
+  for (size_t p = 0; p < size_t(image.width) * size_t(image.height); ++p) {
+    const float* c = &channels[p * 8];
+    ASSERT_EQ(c[3], image.alpha[p]) << p;
+    for (int k = 0; k < 3; ++k) ASSERT_EQ(c[k], image.rgb[p * 3 + k] * image.alpha[p]) << "pixel " << p << " channel " << k;
+    (image.alpha[p] == 1 ? covered : empty) += 1;
+    if (image.alpha[p] == 0) {
+      EXPECT_GT(image.rgb[p * 3], 0.0f) << "the PNG's background is kept in the Image";
+    }
+  }
+  EXPECT_GT(covered, 0u);
+  EXPECT_GT(empty, 0u);
 }
 
 TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {

@@ -126,7 +126,7 @@ held() {  # COMMAND...: builds held.ply, held at scan-done while COMMAND runs
   rm -rf "$dir/held.svdag" "$dir/held.svdag.work"
   cp "$mesh" "$dir/held.ply"
   touch -d 2001-01-01 "$dir/held.ply"  # any write now moves its mtime
-  SVODAG_STOP_AT=scan-done:1 "$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --threads 2 --progress none \
+  SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --threads 2 --progress none \
     -o "$dir/held.svdag" 2>"$dir/err" &
   local pid=$!
   until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
