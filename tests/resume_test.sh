@@ -70,6 +70,9 @@ for delay in 0.03 0.08 0.15 0.25; do
   set +e
   timeout -s KILL "$delay" "$svodag" "${args[@]}" -o "$out" --work "$work" 2>/dev/null
   set -e
+  # timeout can return before the killed build has exited and let go of the
+  # work directory's lock (on a loaded machine): wait for the lock, not a time.
+  while [ -e "$work/lock" ] && ! flock -n "$work/lock" true; do sleep 0.05; done
   if [ -e "$out" ]; then
     cmp -s "$out" "$dir/reference.svdag" || fail "kill after ${delay}s: a finished output differs"
     continue
