@@ -319,7 +319,9 @@ void checkOpenFileLimit(int threads, size_t inputs = 0) {
   }
   if (limit.rlim_cur < needed)
     throw Error(ErrorKind::Usage, "the build needs up to " + std::to_string(needed) + " open files on " + std::to_string(threads) +
-                                      " threads, and ulimit -n is " + std::to_string(limit.rlim_cur) + ": raise it or give fewer --threads");
+                                      " threads" + (inputs > 1 ? " with " + std::to_string(inputs) + " inputs (each held open)" : "") +
+                                      ", and ulimit -n is " + std::to_string(limit.rlim_cur) + ": raise it or give fewer --threads" +
+                                      (inputs > 1 ? " or inputs" : ""));
 }
 
 // The journal's finished tiles: index -> (voxels, file bytes, the file's

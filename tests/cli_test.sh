@@ -157,6 +157,17 @@ set +e
 (ulimit -n 12; "$svodag" build "$mesh" -o "$work/few.svdag" --depth 6 --threads 2 2>"$work/err"); code=$?
 set -e
 [ $code -eq 2 ] && grep -q "ulimit -n is 12" "$work/err" || fail "ulimit -n 12: exit $code, $(cat "$work/err")"
+# Each input is held open for the whole build: 40 of them under a soft limit
+# of 32 raise it (up to the hard limit), under a hard one are refused
+mkdir "$work/many"
+for i in $(seq 1 40); do printf 'OFF\n3 1 0\n0 0 0\n1 0 0\n0 %d 1\n3 0 1 2\n' "$i" >"$work/many/t$i.off"; done
+if [ "$(ulimit -Hn)" = unlimited ] || [ "$(ulimit -Hn)" -ge 128 ]; then
+  (ulimit -Sn 32; "$svodag" build "$work"/many/*.off -o "$work/many.svdag" --depth 6 --threads 2 2>"$work/err") || fail "40 inputs under ulimit -Sn 32: $(cat "$work/err")"
+fi
+set +e
+(ulimit -n 32; "$svodag" build "$work"/many/*.off -o "$work/many2.svdag" --depth 6 --threads 2 2>"$work/err"); code=$?
+set -e
+[ $code -eq 2 ] && grep -q "with 40 inputs (each held open), and ulimit -n is 32" "$work/err" || fail "40 inputs under ulimit -n 32: exit $code, $(cat "$work/err")"
 
 # --memory: refused below the floor a build needs and above the machine's
 # memory (or the cgroup's limit), naming the bound; nothing is left behind
