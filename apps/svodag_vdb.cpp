@@ -10,6 +10,7 @@
 #include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/stats.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
@@ -36,6 +37,9 @@ int runExportVdb(const std::string& in, const std::string& out, bool force) {
 
 int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, bool force) {
   refuseToReplace(out, force);
+  // OpenVDB opens the file by its path: checked here first, so that a FIFO
+  // or a device is refused rather than waited on or read forever.
+  { const InputFile input(in); }
   const ImportedVolume volume = importVdb(in, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName));
   const uint64_t voxels = writeImportedVolume(volume, in, out);
   std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());

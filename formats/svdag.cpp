@@ -302,8 +302,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 }
 
 SvdagFile SvdagFile::open(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
+  struct stat st{};
+  const int fd = openRegularFile(path, st);  // a FIFO or a device is refused, not waited on
   struct Closer {
     int fd;
     ~Closer() { ::close(fd); }
@@ -429,6 +429,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
   out.overwrite(0, &header, sizeof header);
   out.overwrite(kTableOffset, table.data(), table.size() * sizeof(SectionEntry));
   if (out.written() != offset) throw Error(ErrorKind::Internal, path + ": wrote " + std::to_string(out.written()) + " bytes, laid out " + std::to_string(offset));
+  if (write.beforeRename) write.beforeRename(header.headerChecksum, out.written());
   out.commit();
   return header.headerChecksum;
 }
