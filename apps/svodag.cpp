@@ -109,6 +109,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
 }
 
 void printReport(const BuildOptions& build, const BuildReport& r) {
+  for (const std::string& warning : r.inputWarnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
   for (const std::string& skipped : r.skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
   if (r.skippedTriangles > 0)
     std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
@@ -325,7 +326,9 @@ int main(int argc, char** argv) {
     if (*importCmd) return runImportVdb(in, out, gridName, force);
     if (*convertCmd) {
       refuseToReplace(out, force);
-      writeBinaryPly(readMesh(in), out);
+      std::vector<std::string> warnings;
+      writeBinaryPly(readMesh(in, &warnings), out);
+      for (const std::string& warning : warnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
       return 0;
     }
   } catch (const Error& e) {

@@ -10,6 +10,7 @@ add_library(svodag_formats
   mesh/obj.cpp
   mesh/off.cpp
   mesh/ply.cpp
+  mesh/polygon.cpp
   mesh/stl.cpp
   mesh/text_scan.cpp
   mesh/triangle_stream.cpp

@@ -50,6 +50,7 @@ struct SceneScan {
   Bounds bounds;
   uint64_t triangles = 0;
   uint64_t skipped = 0;
+  std::vector<std::string> warnings;  // the readers', per input
 };
 
 void include(Bounds& bounds, bool& any, const Point3& v) {
@@ -82,6 +83,7 @@ SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& r
         crashPoint("scan-batch");
       }
       file.skipped = stream->skippedTriangles();
+      file.warnings = stream->warnings();
     } catch (const Error& e) {
       if (!badInputs || e.kind() != ErrorKind::Input) throw;
       badInputs->push_back({index, e.what()});
@@ -91,6 +93,7 @@ SceneScan scanScene(const std::vector<std::string>& inputs, const ReadOptions& r
     if (fileAny) include(scan.bounds, any, file.bounds.min), include(scan.bounds, any, file.bounds.max);
     scan.triangles += file.triangles;
     scan.skipped += file.skipped;
+    scan.warnings.insert(scan.warnings.end(), file.warnings.begin(), file.warnings.end());
   }
   if (badInputs && badInputs->size() == inputs.size()) {
     // Nothing is left to build: the inputs' own errors are the message.
@@ -198,6 +201,7 @@ BuildReport buildInMemory(const BuildOptions& options) {
   BuildReport report;
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;
+  report.inputWarnings = scan.warnings;
   report.voxels = voxels.voxelCount();
   report.depth = depth;
   report.candidatePairs = voxelizeStats.candidatePairs;
@@ -749,6 +753,7 @@ BuildReport build(const BuildOptions& options) {
   }
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;
+  report.inputWarnings = scan.warnings;  // empty when the scan was resumed: the first run reported them
   report.depth = depth;
   report.tileDepth = tileDepth;
   report.memoryBudget = budget;

@@ -72,6 +72,7 @@ struct BuildReport {
   uint64_t peakResidentBytes = 0;
   uint64_t memoryBudget = 0;
   std::vector<std::string> skippedInputs;  // "file: reason" for inputs left out
+  std::vector<std::string> inputWarnings;  // TriangleStream::warnings() of each input
   int depth = 0;
   double seconds = 0.0;
 };

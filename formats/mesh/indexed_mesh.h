@@ -1,9 +1,11 @@
 #pragma once
 // What PLY, OBJ and OFF share: a parser yields vertices and polygons (as
 // indices into the vertices before them), and one place turns those into
-// checked, fan-triangulated triangles - either streamed through a
-// VertexStore or collected into a TriangleMesh for readMesh().
+// checked triangles (polygons split by triangulatePolygon, polygon.h) -
+// either streamed through a VertexStore or collected into a TriangleMesh
+// for readMesh().
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -15,7 +17,9 @@ namespace svodag {
 
 class IndexedMeshParser {
  public:
-  enum class Item { Vertex, Polygon, End };
+  // A Strip is a PLY triangle strip: triangles (k, k+1, k+2) of its indices,
+  // every other one turned to keep the winding, -1 starting a new strip.
+  enum class Item { Vertex, Polygon, Strip, End };
   // How a polygon's written indices name vertices.
   enum class Indexing {
     FromZero,        // PLY, OFF
@@ -34,19 +38,24 @@ class IndexedMeshParser {
   virtual uint64_t vertexCountHint() const { return 0; }
 
   Indexing indexing() const { return indexing_; }
+  // What the parser accepted but doubts, one message each ("scan.ply:3: ...").
+  const std::vector<std::string>& warnings() const { return warnings_; }
 
  protected:
   explicit IndexedMeshParser(Indexing indexing) : indexing_(indexing) {}
+  void warn(std::string message) { warnings_.push_back(std::move(message)); }
 
  private:
   Indexing indexing_;
+  std::vector<std::string> warnings_;
 };
 
 std::unique_ptr<TriangleStream> makeIndexedTriangleStream(const std::string& path,
                                                           std::unique_ptr<IndexedMeshParser> parser,
                                                           const ReadOptions& options);
 
-// The whole mesh, strictly (any bad vertex or polygon is an error).
-TriangleMesh collectIndexedMesh(IndexedMeshParser& parser);
+// The whole mesh, strictly (any bad vertex or polygon is an error); with
+// `warnings`, the stream's warnings appended there.
+TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path, std::vector<std::string>* warnings);
 
 }  // namespace svodag

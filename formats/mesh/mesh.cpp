@@ -9,12 +9,12 @@
 
 namespace svodag {
 
-TriangleMesh readMesh(const std::string& path) {
+TriangleMesh readMesh(const std::string& path, std::vector<std::string>* warnings) {
   switch (meshFormatOf(path)) {
-    case MeshFormat::Ply: return readPly(path);
-    case MeshFormat::Obj: return readObj(path);
-    case MeshFormat::Stl: return readStl(path);
-    case MeshFormat::Off: return readOff(path);
+    case MeshFormat::Ply: return readPly(path, warnings);
+    case MeshFormat::Obj: return readObj(path, warnings);
+    case MeshFormat::Stl: return readStl(path, warnings);
+    case MeshFormat::Off: return readOff(path, warnings);
     case MeshFormat::Draco: return readDraco(path);
   }
   throw Error(ErrorKind::Internal, path + ": no reader for this mesh format");

@@ -46,6 +46,18 @@ inline std::string referencePly() {
          "\nproperty list uchar int vertex_indices\nend_header\n" + referenceBody();
 }
 
+// Vertices and polygons (0-based) as OBJ.
+inline std::string objOf(const std::vector<Point3>& vertices, const std::vector<std::vector<uint32_t>>& faces) {
+  std::string s;
+  for (const Point3& v : vertices) s += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const auto& f : faces) {
+    s += "f";
+    for (uint32_t i : f) s += " " + std::to_string(i + 1);
+    s += "\n";
+  }
+  return s;
+}
+
 inline FlatTriangle flat(const Triangle& t) {
   FlatTriangle f{};
   for (int k = 0; k < 3; ++k)
@@ -129,6 +141,22 @@ inline std::string streamError(const std::string& path, const ReadOptions& optio
     return e.what();
   }
   return "";
+}
+
+// The warnings of a stream read to its end.
+inline std::vector<std::string> streamWarnings(const std::string& path) {
+  auto stream = openTriangleStream(path);
+  std::vector<Triangle> part;
+  while (stream->next(part, 64) > 0) {
+  }
+  return stream->warnings();
+}
+
+// `text` with every "\n" replaced by `lineEnd`.
+inline std::string withLineEnds(std::string text, const std::string& lineEnd) {
+  std::string out;
+  for (char c : text) out += c == '\n' ? lineEnd : std::string(1, c);
+  return out;
 }
 
 inline std::string readMeshError(const std::string& path) {

@@ -20,7 +20,7 @@ class ObjParser final : public IndexedMeshParser {
       : IndexedMeshParser(Indexing::FromOneOrBack),
         path_(source.path),
         file_(source),
-        lines_(file_.begin(), file_.end(), /*joinContinuations=*/true) {}
+        lines_(text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
 
   std::string place() const override {
     return where() + (lastWasFace_ ? ": face " + std::to_string(faceIndex_ - 1)
@@ -87,9 +87,9 @@ std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const Re
   return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source), options);
 }
 
-TriangleMesh readObj(const std::string& path) {
+TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings) {
   ObjParser parser(MeshSource{path, std::nullopt});
-  return collectIndexedMesh(parser);
+  return collectIndexedMesh(parser, path, warnings);
 }
 
 }  // namespace svodag

@@ -84,3 +84,59 @@ TEST(ObjReader, SkipBadDropsAndCounts) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(ObjReader, LoneCrAndCrLfLineEndsRead) {
+  for (const std::string& end : {"\r", "\r\n"}) {
+    const std::string path = writeFile("line-ends.obj", withLineEnds(kObj, end));
+    EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles())) << (end == "\r" ? "CR" : "CRLF");
+    EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(referenceTriangles()));
+  }
+  // A continuation before a lone CR joins as before one before "\n".
+  const std::string joined = writeFile("joined-cr.obj", "v 0 0 0\rv 1 0 0\rv 0 \\\r1 0\rf 1 2 3\r");
+  ASSERT_EQ(streamAll(joined).size(), 1u);
+  EXPECT_EQ(streamAll(joined)[0].v[2], (Point3{0, 1, 0}));
+}
+
+TEST(ObjReader, ByteOrderMarksAreReadOrNamed) {
+  const std::string utf8 = writeFile("bom.obj", "\xEF\xBB\xBFv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  EXPECT_EQ(streamAll(utf8).size(), 1u);
+  std::string utf16 = "\xFF\xFE";
+  for (char c : std::string("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")) utf16 += std::string{c, '\0'};
+  const std::string marked = writeFile("model.obj", utf16);
+  EXPECT_NE(streamError(marked).find("model.obj: UTF-16 text (byte-order mark); save it as UTF-8"), std::string::npos)
+      << streamError(marked);
+  const std::string unmarked = writeFile("unmarked.obj", utf16.substr(2));
+  EXPECT_NE(streamError(unmarked).find("unmarked.obj: UTF-16 text (NUL bytes between the characters)"), std::string::npos)
+      << streamError(unmarked);
+}
+
+TEST(ObjReader, ConcaveFacesAreEarClippedAndNonPlanarOnesWarned) {
+  // The L of polygon_test.cpp, started next to its notch, then a bent quad.
+  const std::string path = writeFile("faces.obj",
+                                     "v 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\nv 0 0 0\nv 2 0 0\nf 1 2 3 4 5 6\n"
+                                     "v 0 0 5\nv 1 0 5\nv 1 1 6\nv 0 1 5\nf 7 8 9 10\nf -4 -3 -2 -1\n");
+  const auto triangles = streamAll(path);
+  ASSERT_EQ(triangles.size(), 8u);
+  double area = 0;
+  for (size_t k = 0; k < 4; ++k) {
+    const Triangle& t = triangles[k];
+    const double twice = (t.v[1][0] - t.v[0][0]) * (t.v[2][1] - t.v[0][1]) - (t.v[1][1] - t.v[0][1]) * (t.v[2][0] - t.v[0][0]);
+    EXPECT_GT(twice, 0) << k;  // the fan would turn its first triangle the other way, over the notch
+    area += twice / 2;
+  }
+  EXPECT_DOUBLE_EQ(area, 3.0);
+  EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(triangles));
+  const auto warnings = streamWarnings(path);
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].find("faces.obj: 2 polygons are not planar"), std::string::npos) << warnings[0];
+  EXPECT_NE(warnings[0].find("(the first: " + path + ":12: face 1)"), std::string::npos) << warnings[0];
+  std::vector<std::string> collected;
+  readMesh(path, &collected);
+  EXPECT_EQ(collected, warnings);
+}
+
+}  // namespace svodag

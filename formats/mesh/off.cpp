@@ -28,7 +28,7 @@ class OffParser final : public IndexedMeshParser {
       : IndexedMeshParser(Indexing::FromZero),
         path_(source.path),
         file_(source),
-        lines_(file_.begin(), file_.end()) {
+        lines_(text::textStart(path_, file_.begin(), file_.end()), file_.end()) {
     readHeader();
   }
 
@@ -54,6 +54,7 @@ class OffParser final : public IndexedMeshParser {
       ++faceIndex_;
       return Item::Polygon;
     }
+    if (!checkedEnd_) checkNothingFollows();
     return Item::End;
   }
 
@@ -75,6 +76,21 @@ class OffParser final : public IndexedMeshParser {
       fault += " (the header declares " + std::to_string(vertexCount_) + " vertices and " + std::to_string(faceCount_) +
                " faces)";
     fail(fault);
+  }
+
+  // Lines past the faces the header declares: the counts are wrong (too
+  // small), and reading on would leave out part of the mesh.
+  void checkNothingFollows() {
+    checkedEnd_ = true;
+    std::string_view line;
+    while (lines_.next(line)) {
+      if (const size_t hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
+      const char* p = text::skipBlanks(line.data(), line.data() + line.size());
+      if (p == line.data() + line.size()) continue;
+      throwInputError(path_ + ":" + std::to_string(lines_.lineNumber()) + ": trailing data at byte " +
+                      std::to_string(file_.offsetOf(p)) + ": the header declares " + std::to_string(vertexCount_) +
+                      " vertices and " + std::to_string(faceCount_) + " faces, and they end before this line");
+    }
   }
 
   static bool readCount(const char*& p, const char* end, uint64_t& count) {
@@ -134,6 +150,7 @@ class OffParser final : public IndexedMeshParser {
   text::LineReader lines_;
   uint64_t vertexCount_ = 0, faceCount_ = 0;
   bool headerRead_ = false;
+  bool checkedEnd_ = false;
   uint64_t vertexIndex_ = 0, faceIndex_ = 0;  // of the next one
 };
 
@@ -143,9 +160,9 @@ std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source, const Re
   return makeIndexedTriangleStream(source.path, std::make_unique<OffParser>(source), options);
 }
 
-TriangleMesh readOff(const std::string& path) {
+TriangleMesh readOff(const std::string& path, std::vector<std::string>* warnings) {
   OffParser parser(MeshSource{path, std::nullopt});
-  return collectIndexedMesh(parser);
+  return collectIndexedMesh(parser, path, warnings);
 }
 
 }  // namespace svodag

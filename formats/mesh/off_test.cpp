@@ -55,3 +55,32 @@ TEST(OffReader, SkipBadDropsAndCounts) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(OffReader, LoneCrLineEndsRead) {
+  const std::string path = writeFile("cr.off", withLineEnds(referenceOff(), "\r"));
+  EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles()));
+}
+
+TEST(OffReader, LinesPastTheDeclaredFacesAreAnError) {
+  // Four faces declared, five written: the last one would be lost.
+  std::string off = referenceOff();
+  off.replace(off.find("5 5 0"), 5, "5 4 0");
+  const std::string path = writeFile("short.off", off);
+  const size_t lastFace = off.rfind("3 3 0 4");
+  EXPECT_NE(streamError(path).find("short.off:14: trailing data at byte " + std::to_string(lastFace) +
+                                   ": the header declares 5 vertices and 4 faces"),
+            std::string::npos)
+      << streamError(path);
+  EXPECT_NE(readMeshError(path).find("trailing data"), std::string::npos);
+  // A vertex count too small leaves a vertex line where a face belongs, and the faces then run past their count.
+  const std::string fewer = writeFile("fewer.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_NE(streamError(fewer).find("fewer.off:"), std::string::npos) << streamError(fewer);
+  // Comments and blank lines after the faces are not data.
+  EXPECT_EQ(streamAll(writeFile("tail.off", referenceOff() + "\n# the end\n\n")).size(), 6u);
+}
+
+}  // namespace svodag

@@ -1,6 +1,8 @@
 // PLY: ASCII and binary in either byte order, any property order and types,
-// extra properties and elements skipped, polygons fan-triangulated. The body
-// is parsed straight from the mapped file, one element record at a time.
+// extra properties and elements skipped, polygons triangulated (polygon.h),
+// or triangle strips (a `tristrips` element instead of `face`). The body is
+// parsed straight from the mapped file, one element record at a time, and
+// must end where the header's counts say.
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -149,7 +151,10 @@ class PlyParser final : public IndexedMeshParser {
   Item next(Point3& vertex, std::vector<int64_t>& polygon) override {
     file_.consumedUpTo(p_);
     for (;;) {
-      if (current_ >= elements_.size()) return Item::End;
+      if (current_ >= elements_.size()) {
+        if (!checkedEnd_) checkNothingFollows();
+        return Item::End;
+      }
       const PlyElement& element = elements_[current_];
       if (record_ < element.count) {
         if (int(current_) == vertexElement_) {
@@ -160,15 +165,9 @@ class PlyParser final : public IndexedMeshParser {
         if (int(current_) == faceElement_) {
           readFace(element, polygon);
           ++record_;
-          return Item::Polygon;
+          return faceIsStrip_ ? Item::Strip : Item::Polygon;
         }
         skipElement(element);
-      }
-      // Whatever follows the faces (or the vertices of a file without faces)
-      // is of no use to a triangle stream.
-      if (int(current_) == faceElement_ || (faceElement_ < 0 && int(current_) == vertexElement_)) {
-        current_ = elements_.size();
-        return Item::End;
       }
       ++current_;
       record_ = 0;
@@ -180,10 +179,28 @@ class PlyParser final : public IndexedMeshParser {
     throwInputError(path_ + ":" + std::to_string(line) + ": " + fault);
   }
 
+  // Bytes past the records the header declares: a count is too small, and
+  // what it leaves out would be lost. Blanks at the end of a file are not data.
+  void checkNothingFollows() {
+    checkedEnd_ = true;
+    const char* rest = text::skipSpace(p_, file_.end());
+    if (rest == file_.end()) return;
+    const std::string last = elements_.empty() ? "no elements" : "the last element, '" + elements_.back().name + "', has " +
+                                                                     std::to_string(elements_.back().count) + " records";
+    throwInputError(path_ + ": trailing data at byte " + std::to_string(file_.offsetOf(rest)) + ": " +
+                    std::to_string(file_.end() - rest) + " bytes after the records the header declares (" + last +
+                    "): is a count too small?");
+  }
+
   void readHeader() {
-    text::LineReader lines(file_.begin(), file_.end());
+    const char* start = text::textStart(path_, file_.begin(), file_.end());
+    text::LineReader lines(start, file_.end());
     std::string_view line;
     if (!lines.next(line) || line != "ply") headerError(1, "not a PLY file (no 'ply' line)");
+    // The header's line end decides what ends "end_header": after a lone CR,
+    // a '\n' is the first byte of a binary body.
+    const char* firstEnd = line.data() + line.size();
+    const bool loneCr = firstEnd < file_.end() && *firstEnd == '\r' && (firstEnd + 1 == file_.end() || firstEnd[1] != '\n');
     bool sawFormat = false;
     for (;;) {
       if (!lines.next(line)) headerError(lines.lineNumber(), "the header has no end_header line");
@@ -191,7 +208,11 @@ class PlyParser final : public IndexedMeshParser {
       const std::vector<std::string_view> words = splitWords(line);
       if (words.empty()) continue;
       const std::string_view keyword = words[0];
-      if (keyword == "end_header") break;
+      if (keyword == "end_header") {
+        const char* t = line.data() + line.size();
+        body_ = t == file_.end() ? t : *t == '\r' && !loneCr && t + 1 < file_.end() && t[1] == '\n' ? t + 2 : t + 1;
+        break;
+      }
       if (keyword == "comment" || keyword == "obj_info") continue;
       if (keyword == "format") {
         const std::string_view format = words.size() > 1 ? words[1] : "";
@@ -221,12 +242,13 @@ class PlyParser final : public IndexedMeshParser {
           headerError(at, "expected 'property TYPE NAME' or 'property list COUNT_TYPE ITEM_TYPE NAME'");
         }
         elements_.back().properties.push_back(std::move(p));
-      } else {
-        headerError(at, "unknown header keyword '" + std::string(keyword) + "'");
+      } else if (!keyword.empty()) {
+        // Free text where a comment belongs (Blender 2.47 writes "Created by ..."): it declares nothing.
+        warn(path_ + ":" + std::to_string(at) + ": " + text::quoteWord(keyword.data(), line.data() + line.size()) +
+             " is not a PLY header keyword; the line is taken as a comment");
       }
     }
     if (!sawFormat) throwInputError(path_ + ": the header has no format line");
-    body_ = lines.position();
     swap_ = encoding_ != PlyEncoding::Ascii &&
             (encoding_ == PlyEncoding::BinaryLittle) != (std::endian::native == std::endian::little);
     for (PlyElement& e : elements_) {
@@ -251,6 +273,9 @@ class PlyParser final : public IndexedMeshParser {
       if (elements_[i].name == "vertex" && vertexElement_ < 0) vertexElement_ = int(i);
       if (elements_[i].name == "face" && faceElement_ < 0) faceElement_ = int(i);
     }
+    // Triangle strips where a file has no faces (older exporters, the Stanford scans' tools).
+    for (size_t i = 0; i < elements_.size() && faceElement_ < 0; ++i)
+      if (elements_[i].name == "tristrips") faceElement_ = int(i), faceIsStrip_ = true;
     if (faceElement_ >= 0 && vertexElement_ < 0) throwInputError(path_ + ": a face element but no vertex element");
     if (faceElement_ >= 0 && faceElement_ < vertexElement_)
       throwInputError(path_ + ": the face element comes before the vertex element; this reader streams the faces, "
@@ -476,7 +501,9 @@ class PlyParser final : public IndexedMeshParser {
   std::vector<PlyElement> elements_;
   const char* body_ = nullptr;
   int vertexElement_ = -1;
-  int faceElement_ = -1;
+  int faceElement_ = -1;  // the faces, or the strips
+  bool faceIsStrip_ = false;
+  bool checkedEnd_ = false;
   int axisProperty_[3] = {-1, -1, -1};
   uint64_t axisOffset_[3] = {0, 0, 0};  // within a fixed-size binary record
   int indexProperty_ = -1;
@@ -491,9 +518,9 @@ std::unique_ptr<TriangleStream> openPlyStream(const MeshSource& source, const Re
   return makeIndexedTriangleStream(source.path, std::make_unique<PlyParser>(source), options);
 }
 
-TriangleMesh readPly(const std::string& path) {
+TriangleMesh readPly(const std::string& path, std::vector<std::string>* warnings) {
   PlyParser parser(MeshSource{path, std::nullopt});
-  return collectIndexedMesh(parser);
+  return collectIndexedMesh(parser, path, warnings);
 }
 
 }  // namespace svodag

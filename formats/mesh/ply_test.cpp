@@ -186,3 +186,86 @@ TEST(PlyReader, SkipBadDropsAndCounts) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(PlyReader, LoneCrLineEndsRead) {
+  // Rhinoceros 6 ends its lines with CR alone, in the header and in an ASCII body.
+  const std::string ascii = writeFile("rhino.ply", withLineEnds(referencePly(), "\r"));
+  EXPECT_EQ(flat(streamAll(ascii)), flat(referenceTriangles()));
+  // A binary body after "end_header\r" whose first byte is '\n' (the float 0x0000000A... little-endian).
+  const std::string header = withLineEnds(triangleOnlyPlyHeader("binary_little_endian", 3, 1), "\r");
+  Bytes body;
+  body.put<uint8_t>(0x0A).put<uint8_t>(0).put<uint8_t>(0).put<uint8_t>(0);
+  body.put<float>(0).put<float>(0).put<float>(1).put<float>(0).put<float>(0).put<float>(0).put<float>(1).put<float>(0);
+  body.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
+  const auto triangles = streamAll(writeFile("rhino-binary.ply", header + body.str()));
+  ASSERT_EQ(triangles.size(), 1u);
+  EXPECT_EQ(triangles[0].v[1], (Point3{1, 0, 0}));
+  EXPECT_GT(triangles[0].v[0][0], 0);  // the '\n' byte was the vertex's, not the header's
+  // CRLF headers, binary bodies that begin with '\n' included, read as before.
+  const std::string crlf = withLineEnds(triangleOnlyPlyHeader("binary_little_endian", 3, 1), "\r\n");
+  EXPECT_EQ(flat(streamAll(writeFile("crlf-binary.ply", crlf + body.str()))), flat(triangles));
+}
+
+TEST(PlyReader, FreeTextHeaderLinesAreWarnedAndSkipped) {
+  std::string ply = referencePly();
+  ply.insert(ply.find("element vertex"), "Created by Blender3D 247 - www.blender.org\n");
+  const std::string path = writeFile("blender.ply", ply);
+  EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles()));
+  const auto warnings = streamWarnings(path);
+  ASSERT_GE(warnings.size(), 1u);
+  EXPECT_EQ(warnings[0], path + ":3: 'Created' is not a PLY header keyword; the line is taken as a comment");
+}
+
+TEST(PlyReader, TriangleStripsRead) {
+  // Two strips, the second after a -1 restart: 0 1 2 3 gives (0 1 2) (2 1 3); 4 5 6 gives (4 5 6).
+  std::string ply = "ply\nformat ascii 1.0\nelement vertex 7\nproperty float x\nproperty float y\nproperty float z\n"
+                    "element tristrips 1\nproperty list int int vertex_indices\nend_header\n";
+  for (int k = 0; k < 7; ++k) ply += std::to_string(k) + " " + std::to_string(k % 2) + " 0\n";
+  ply += "8 0 1 2 3 -1 4 5 6\n";
+  const std::string path = writeFile("strips.ply", ply);
+  auto at = [](int k) { return Point3{double(k), double(k % 2), 0}; };
+  const std::vector<Triangle> expected = {{{at(0), at(1), at(2)}}, {{at(2), at(1), at(3)}}, {{at(4), at(5), at(6)}}};
+  EXPECT_EQ(flat(streamAll(path)), flat(expected));
+  EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(expected));
+  // Repeated indices join strips (3 3 4 4 keeps the parity); the triangles they make have no area and are left out.
+  std::string joined = ply;
+  joined.replace(joined.find("8 0 1 2 3 -1 4 5 6"), 18, "9 0 1 2 3 3 4 4 5 6");
+  EXPECT_EQ(flat(streamAll(writeFile("joined.ply", joined))), flat(expected));
+  std::string bad = ply;
+  bad.replace(bad.find("8 0 1 2 3 -1 4 5 6"), 18, "8 0 1 2 3 -1 4 5 7");
+  EXPECT_NE(streamError(writeFile("bad-strip.ply", bad)).find("tristrips 0: vertex index 7 out of range (7 vertices)"),
+            std::string::npos);
+}
+
+TEST(PlyReader, RecordsPastTheDeclaredCountsAreAnError) {
+  // The header declares 4 faces of the 5 written, in ASCII and in binary.
+  std::string ascii = referencePly();
+  ascii.replace(ascii.find("element face 5"), 14, "element face 4");
+  const std::string asciiPath = writeFile("short-ascii.ply", ascii);
+  EXPECT_NE(streamError(asciiPath).find("short-ascii.ply: trailing data at byte " + std::to_string(ascii.rfind("3 3 0 4")) +
+                                        ": 8 bytes after the records the header declares (the last element, 'face', has 4 records)"),
+            std::string::npos)
+      << streamError(asciiPath);
+  EXPECT_NE(readMeshError(asciiPath).find("trailing data"), std::string::npos);
+  Bytes b;
+  b.text(triangleOnlyPlyHeader("binary_little_endian", 3, 1));
+  for (int k = 0; k < 3; ++k) b.put<float>(float(k == 1)).put<float>(float(k == 2)).put<float>(0);
+  for (int f = 0; f < 2; ++f) b.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
+  const std::string binaryPath = writeFile("short-binary.ply", b.str());
+  const size_t secondFace = b.str().size() - 13;
+  EXPECT_NE(streamError(binaryPath).find("short-binary.ply: trailing data at byte " + std::to_string(secondFace) + ": 13 bytes"),
+            std::string::npos)
+      << streamError(binaryPath);
+  // A vertex count too small: a vertex is read as a face, or the faces run past the end.
+  std::string fewer = referencePly();
+  fewer.replace(fewer.find("element vertex 5"), 16, "element vertex 4");
+  EXPECT_NE(streamError(writeFile("fewer.ply", fewer)), "");
+  // Blank lines at the end are not data.
+  EXPECT_EQ(streamAll(writeFile("blank-end.ply", referencePly() + "\n\n  \n")).size(), 6u);
+}
+
+}  // namespace svodag

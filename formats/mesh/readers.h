@@ -4,6 +4,7 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/mesh.h"
@@ -27,8 +28,8 @@ std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source, const Re
 std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source, const ReadOptions& options);
 
 // readPly and readOff are public (mesh.h); these complete readMesh().
-TriangleMesh readObj(const std::string& path);
-TriangleMesh readStl(const std::string& path);  // three vertices of its own per triangle
+TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings);
+TriangleMesh readStl(const std::string& path, std::vector<std::string>* warnings);  // three vertices of its own per triangle
 TriangleMesh readDraco(const std::string& path);
 
 // Every message of malformed input: "scan.ply: face 12: ...".

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <limits>
 #include <string_view>
+#include <vector>
 
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/readers.h"
@@ -59,11 +60,27 @@ class StlReader {
     if (file_.size() < kHeaderBytes)
       throwInputError(path_ + ": truncated at byte 0: the header needs " + std::to_string(kHeaderBytes) + " bytes");
     triangleCount_ = loadLittleUint32(file_.begin() + 80);
+    const uint64_t declaredEnd = kHeaderBytes + kRecordBytes * triangleCount_;
+    if (declaredEnd == file_.size()) return;
+    // Some exporters write 0 or a stale count: the size is the better witness
+    // when it is a whole number of records.
+    const uint64_t body = file_.size() - kHeaderBytes;
+    if (body % kRecordBytes == 0) {
+      warnings_.push_back(path_ + ": the header says " + std::to_string(triangleCount_) + " triangles but the file's size holds " +
+                          std::to_string(body / kRecordBytes) + "; reading " + std::to_string(body / kRecordBytes));
+      triangleCount_ = body / kRecordBytes;
+    } else if (declaredEnd < file_.size()) {
+      throwInputError(path_ + ": trailing data at byte " + std::to_string(declaredEnd) + ": " +
+                      std::to_string(file_.size() - declaredEnd) + " bytes after the " + std::to_string(triangleCount_) +
+                      " triangles the header declares, not a whole number of " + std::to_string(kRecordBytes) + "-byte records");
+    }
+    // Shorter than the count says: nextBinary() reports where it is truncated.
   }
 
   // The next good triangle; false at the end of the file.
   bool next(Triangle& t) { return binary_ ? nextBinary(t) : nextAscii(t); }
   uint64_t skipped() const { return skipped_; }
+  const std::vector<std::string>& warnings() const { return warnings_; }
   uint64_t triangleCountHint() const {
     return binary_ ? std::min(triangleCount_, file_.size() / kRecordBytes) : 0;
   }
@@ -149,6 +166,7 @@ class StlReader {
   uint64_t triangleCount_ = 0;  // binary: as the header says
   uint64_t triangle_ = 0;       // triangles read so far
   uint64_t skipped_ = 0;
+  std::vector<std::string> warnings_;
   // ASCII: the facet being read.
   text::LineReader lines_;
   bool inFacet_ = false;
@@ -170,6 +188,7 @@ class StlTriangleStream final : public TriangleStream {
   }
 
   uint64_t skippedTriangles() const override { return reader_.skipped(); }
+  std::vector<std::string> warnings() const override { return reader_.warnings(); }
 
  private:
   StlReader reader_;
@@ -181,7 +200,7 @@ std::unique_ptr<TriangleStream> openStlStream(const MeshSource& source, const Re
   return std::make_unique<StlTriangleStream>(source, options);
 }
 
-TriangleMesh readStl(const std::string& path) {
+TriangleMesh readStl(const std::string& path, std::vector<std::string>* warnings) {
   StlReader reader(MeshSource{path, std::nullopt}, /*skipBad=*/false);
   TriangleMesh mesh;
   mesh.vertices.reserve(3 * reader.triangleCountHint());
@@ -194,6 +213,7 @@ TriangleMesh readStl(const std::string& path) {
     mesh.vertices.insert(mesh.vertices.end(), {t.v[0], t.v[1], t.v[2]});
     mesh.triangles.push_back({first, first + 1, first + 2});
   }
+  if (warnings) warnings->insert(warnings->end(), reader.warnings().begin(), reader.warnings().end());
   return mesh;
 }
 

@@ -114,3 +114,33 @@ TEST(StlReader, BatchesOfSevenFromAHundred) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(StlReader, ACountThatDisagreesWithTheSizeIsCorrectedAndWarned) {
+  // The header says 1, the file holds 4 (and exporters that write 0).
+  for (uint32_t count : {1u, 0u, 9u}) {
+    const std::string path = writeFile("count.stl", binaryStl(manyTriangles(4), count));
+    EXPECT_EQ(streamAll(path).size(), 4u) << count;
+    const auto warnings = streamWarnings(path);
+    ASSERT_EQ(warnings.size(), 1u);
+    EXPECT_EQ(warnings[0], path + ": the header says " + std::to_string(count) +
+                               " triangles but the file's size holds 4; reading 4");
+    std::vector<std::string> collected;
+    EXPECT_EQ(readMesh(path, &collected).triangles.size(), 4u);
+    EXPECT_EQ(collected, warnings);
+  }
+  EXPECT_TRUE(streamWarnings(writeFile("right.stl", binaryStl(manyTriangles(4), 4))).empty());
+}
+
+TEST(StlReader, TrailingBytesPastTheDeclaredTrianglesAreAnError) {
+  const std::string path = writeFile("trailing.stl", binaryStl(manyTriangles(4), 2) + "xyz");
+  EXPECT_NE(streamError(path).find("trailing.stl: trailing data at byte 184: 103 bytes after the 2 triangles the "
+                                   "header declares"),
+            std::string::npos)
+      << streamError(path);
+}
+
+}  // namespace svodag

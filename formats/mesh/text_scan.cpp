@@ -4,6 +4,8 @@
 #include <cstdlib>
 #include <cstring>
 
+#include "core/error.h"
+
 namespace svodag::text {
 
 namespace {
@@ -47,16 +49,38 @@ std::string quoteWord(const char* p, const char* end) {
   return "'" + std::string(p, stop) + "'";
 }
 
+const char* textStart(const std::string& path, const char* begin, const char* end) {
+  const auto size = static_cast<size_t>(end - begin);
+  const auto* u = reinterpret_cast<const unsigned char*>(begin);
+  if (size >= 3 && u[0] == 0xEF && u[1] == 0xBB && u[2] == 0xBF) return begin + 3;
+  const bool utf32 = size >= 4 && ((u[0] == 0xFF && u[1] == 0xFE && u[2] == 0 && u[3] == 0) ||
+                                   (u[0] == 0 && u[1] == 0 && u[2] == 0xFE && u[3] == 0xFF));
+  if (utf32) throw Error(ErrorKind::Input, path + ": UTF-32 text (byte-order mark); save it as UTF-8 or ASCII");
+  if (size >= 2 && ((u[0] == 0xFF && u[1] == 0xFE) || (u[0] == 0xFE && u[1] == 0xFF)))
+    throw Error(ErrorKind::Input, path + ": UTF-16 text (byte-order mark); save it as UTF-8 or ASCII");
+  auto ascii = [](unsigned char c) { return c >= 0x20 ? c < 0x7f : isSpace(char(c)); };
+  if (size >= 4 && ((u[1] == 0 && u[3] == 0 && ascii(u[0]) && ascii(u[2]) && u[0] && u[2]) ||
+                    (u[0] == 0 && u[2] == 0 && ascii(u[1]) && ascii(u[3]) && u[1] && u[3])))
+    throw Error(ErrorKind::Input, path + ": UTF-16 text (NUL bytes between the characters); save it as UTF-8 or ASCII");
+  return begin;
+}
+
 bool LineReader::next(std::string_view& line) {
   if (p_ >= end_) return false;
   lineNumber_ = nextLineNumber_;
   joined_.clear();
   for (;;) {
-    const char* newline = static_cast<const char*>(std::memchr(p_, '\n', static_cast<size_t>(end_ - p_)));
-    const char* stop = newline ? newline : end_;
-    const char* next = newline ? newline + 1 : end_;
+    if (!newline_ || newline_ < p_) {
+      newline_ = static_cast<const char*>(std::memchr(p_, '\n', static_cast<size_t>(end_ - p_)));
+      if (!newline_) newline_ = end_;
+    }
+    const char* stop = newline_;
+    const char* next = newline_ < end_ ? newline_ + 1 : end_;
+    if (const auto* cr = static_cast<const char*>(std::memchr(p_, '\r', static_cast<size_t>(stop - p_)))) {
+      if (cr + 1 != newline_) next = cr + 1;  // a lone CR ends the line; "\r\n" ends at the '\n'
+      stop = cr;
+    }
     ++nextLineNumber_;
-    if (stop > p_ && stop[-1] == '\r') --stop;
     const bool continues = join_ && stop > p_ && stop[-1] == '\\' && next < end_;
     if (!continues && joined_.empty()) {
       line = std::string_view(p_, static_cast<size_t>(stop - p_));

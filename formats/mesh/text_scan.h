@@ -7,7 +7,7 @@
 
 namespace svodag::text {
 
-// Word separators within a line ('\n' ends the line instead).
+// Word separators within a line (LineReader ends lines at '\n' and at '\r').
 inline bool isBlank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\f' || c == '\v'; }
 inline bool isSpace(char c) { return isBlank(c) || c == '\n'; }
 
@@ -42,15 +42,22 @@ bool parseInt(const char*& p, const char* end, int64_t& value);
 // The word at `p` for a message, shortened if it is long.
 std::string quoteWord(const char* p, const char* end);
 
-// Lines of a text, numbered from 1. Optionally a backslash at the end of a
-// line joins it to the next one (OBJ), in which case the joined line is
+// Where the text of a file (begin, end) starts: past a UTF-8 byte-order
+// mark, which some Windows tools write. UTF-16 or UTF-32 text, told by its
+// byte-order mark or by NUL bytes between ASCII characters, is an error
+// saying so (the readers read ASCII), named by `path`.
+const char* textStart(const std::string& path, const char* begin, const char* end);
+
+// Lines of a text, numbered from 1, ended by "\n", "\r\n" or a lone "\r"
+// (classic Mac OS and some exporters). Optionally a backslash at the end of
+// a line joins it to the next one (OBJ), in which case the joined line is
 // numbered by its first line.
 class LineReader {
  public:
   LineReader(const char* begin, const char* end, bool joinContinuations = false)
       : p_(begin), end_(end), join_(joinContinuations) {}
 
-  // The next line without its "\n" or "\r\n"; false at the end of the text.
+  // The next line without its line end; false at the end of the text.
   bool next(std::string_view& line);
   uint64_t lineNumber() const { return lineNumber_; }
   // Where the text after the line next() returned begins.
@@ -62,6 +69,7 @@ class LineReader {
   bool join_;
   uint64_t lineNumber_ = 0;
   uint64_t nextLineNumber_ = 1;
+  const char* newline_ = nullptr;  // the next '\n' at or after p_ (end_ if none), so a text without one is scanned once
   std::string joined_;
 };
 

@@ -38,6 +38,11 @@ class TriangleStream {
   // Triangles dropped so far under skipBad.
   virtual uint64_t skippedTriangles() const = 0;
 
+  // What the reader accepted but doubts (a header that is not quite the
+  // format, a count it corrected, polygons that are not planar), one message
+  // each naming the file and the place; complete once next() returned 0.
+  virtual std::vector<std::string> warnings() const { return {}; }
+
   const std::string& path() const { return path_; }
 
  protected:

@@ -10,16 +10,7 @@ using namespace test;
 namespace {
 
 
-std::string referenceObj() {
-  std::string s;
-  for (const Point3& v : kVertices) s += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
-  for (const auto& p : kPolygons) {
-    s += "f";
-    for (uint32_t i : p) s += " " + std::to_string(i + 1);
-    s += "\n";
-  }
-  return s;
-}
+std::string referenceObj() { return objOf(kVertices, kPolygons); }
 
 std::string referenceOff() {
   return "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n" + referenceBody();

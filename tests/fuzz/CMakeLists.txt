@@ -80,6 +80,7 @@ set(mesh_fuzz_sources
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/off.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/ply.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/stl.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.cpp
@@ -91,6 +92,7 @@ set(mesh_fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/readers.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.h

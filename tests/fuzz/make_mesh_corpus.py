@@ -109,6 +109,19 @@ def files():
     yield "valid-coff-counts-on-header.off", ("COFF 5 5 0\n" + "".join(
         "%g %g %g 255 0 0 255\n" % v for v in VERTICES) + "".join(
         "%d %s\n" % (len(p), " ".join(map(str, p))) for p in POLYGONS)).encode()
+    # What exporters write: lone-CR lines, a UTF-8 mark, free text in a PLY header,
+    # triangle strips, concave and non-planar polygons, a binary STL of count 0.
+    yield "valid-cr-only.ply", ascii_ply().replace(b"\n", b"\r")
+    yield "valid-cr-only.obj", obj().replace(b"\r\n", b"\n").replace(b"\n", b"\r")
+    yield "valid-cr-only.off", off().replace(b"\n", b"\r")
+    yield "valid-utf8-mark.obj", b"\xef\xbb\xbf" + obj()
+    yield "valid-free-text-header.ply", ascii_ply().replace(b"element vertex", b"Created by Blender3D 247\nelement vertex", 1)
+    strips = ply_header("ascii", len(VERTICES), 1).replace(b"element face 1", b"element tristrips 1")
+    yield "valid-tristrips.ply", strips + b"".join(b"%g %g %g\n" % v for v in VERTICES) + b"9 0 1 2 3 -1 4 4 0 1\n"
+    yield "valid-concave.obj", (b"v 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\nv 0 0 0\nv 2 0 0\nf 1 2 3 4 5 6\n"
+                                b"v 0 0 5\nv 1 0 5\nv 1 1 6\nv 0 1 5\nf 7 8 9 10\n"
+                                b"v 0 0 1\nv 1 1 1\nv 1 0 1\nv 0 1 1\nf 11 12 13 14\n")
+    yield "valid-binary-count-zero.stl", binary_stl(count=0)
 
     # PLY
     yield "bad-ply-element-no-properties.ply", (
@@ -125,13 +138,17 @@ def files():
     yield "bad-ply-nan.ply", ascii_ply().replace(b"\n1 0 0\n", b"\n1 nan 0\n", 1)
     yield "bad-ply-no-end-header.ply", ascii_ply().split(b"end_header")[0]
     yield "bad-ply-unknown-type.ply", ascii_ply().replace(b"float x", b"float128 x")
+    yield "bad-ply-trailing-face.ply", ascii_ply().replace(b"element face 5", b"element face 4")
+    yield "bad-ply-trailing-binary.ply", binary_ply("little") + b"\x03\0\0\0\0"
     # OBJ
     yield "bad-obj-index.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\nf 0 1 2\nf -9 1 2\n"
     yield "bad-obj-nan.obj", b"v 0 0 0\nv 1 inf 0\nv 0 1 0\nf 1 2 3\n"
     yield "bad-obj-two-vertices.obj", b"v 0 0 0\nv 1 0 0\nf 1 2\nf 1/x 2 3\n"
+    yield "bad-obj-utf16.obj", b"\xff\xfe" + "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".encode("utf-16-le")
     # STL
     yield "bad-stl-truncated.stl", binary_stl()[:-20]
     yield "bad-stl-count-huge.stl", binary_stl(count=0xFFFFFFFF)
+    yield "bad-stl-trailing.stl", binary_stl(count=2) + b"xyz"
     yield "bad-stl-nan.stl", binary_stl()[:96] + struct.pack("<f", float("nan")) + binary_stl()[100:]
     yield "bad-stl-ascii-four-vertices.stl", ascii_stl().replace(
         b"      vertex 0 0 0\n", b"      vertex 0 0 0\n      vertex 7 7 7\n", 1)
@@ -142,6 +159,7 @@ def files():
     yield "bad-off-face-length.off", off().replace(b"\n3 3 0 4\n", b"\n999999999999 3 0 4\n")
     yield "bad-off-nan.off", off().replace(b"\n-2.5 1 0.25\n", b"\n-2.5 NaN 0.25\n")
     yield "bad-off-binary.off", b"OFF BINARY\n" + struct.pack(">iii", 3, 1, 0)
+    yield "bad-off-trailing-face.off", off().replace(b"\n5 5 0\n", b"\n5 4 0\n")
 
 
 def main():
