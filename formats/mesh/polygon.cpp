@@ -26,7 +26,11 @@ int turn(const Point2& a, const Point2& b, const Point2& c) {
 // Ear-clipping over the projected corners, which turn left overall. Only
 // reflex (or straight) corners can lie inside an ear of a simple polygon, so
 // only they are tested; a corner at the same place as the ear's own corners
-// (a polygon that touches itself there) does not block it.
+// (a polygon that touches itself there) does not block it. Every corner is
+// clipped with a triangle, straight and repeated ones too, so a polygon of n
+// corners gives n - 2 triangles, bounded by its outline in 3D: such a
+// triangle has no area in the projection but may have some in space (a
+// non-planar polygon seen edge-on there).
 class EarClipper {
  public:
   EarClipper(const std::vector<Point2>& q, PolygonTriangulation& result) : q_(q), result_(result) {}
@@ -37,21 +41,14 @@ class EarClipper {
     next_.assign(n, 0);
     removed_.assign(n, false);
     reflex_.assign(n, false);
-    // The ring without repeated consecutive corners, which add nothing.
-    std::vector<uint32_t> ring;
-    for (uint32_t i = 0; i < n; ++i)
-      if (ring.empty() || !(q_[i] == q_[ring.back()])) ring.push_back(i);
-      else removed_[i] = true;
-    while (ring.size() > 1 && q_[ring.back()] == q_[ring.front()]) removed_[ring.back()] = true, ring.pop_back();
-    if (ring.size() < 3) return;
-    for (size_t k = 0; k < ring.size(); ++k) {
-      prev_[ring[k]] = ring[(k + ring.size() - 1) % ring.size()];
-      next_[ring[k]] = ring[(k + 1) % ring.size()];
+    for (uint32_t i = 0; i < n; ++i) {
+      prev_[i] = (i + n - 1) % n;
+      next_[i] = (i + 1) % n;
     }
-    remaining_ = ring.size();
-    for (uint32_t i : ring) markReflex(i);
+    remaining_ = n;
+    for (uint32_t i = 0; i < n; ++i) markReflex(i);
 
-    uint32_t cur = ring[0];
+    uint32_t cur = 0;
     uint64_t stalled = 0;
     while (remaining_ > 3) {
       if (work_ > kMaxEarClipWork) {
@@ -71,9 +68,9 @@ class EarClipper {
       // A whole turn without an ear.
       stalled = 0;
       if (const int64_t straight = find(cur, 0); straight >= 0) {
-        // A straight corner or a spike: it encloses nothing.
+        // A straight, spiked or repeated corner: it encloses nothing in the projection.
         cur = next_[straight];
-        unlink(static_cast<uint32_t>(straight));
+        clip(static_cast<uint32_t>(straight));
         continue;
       }
       result_.selfIntersecting = true;
@@ -83,9 +80,8 @@ class EarClipper {
       clip(static_cast<uint32_t>(convex));
     }
     if (remaining_ == 3) {
-      const int t = turn(q_[prev_[cur]], q_[cur], q_[next_[cur]]);
-      if (t < 0) result_.selfIntersecting = true;
-      if (t != 0) emit(cur);
+      if (turn(q_[prev_[cur]], q_[cur], q_[next_[cur]]) < 0) result_.selfIntersecting = true;
+      emit(cur);
       return;
     }
     // Only right turns are left (the outline crosses itself): fan the rest.

@@ -1,6 +1,7 @@
 #include "formats/mesh/polygon.h"
 
 #include <cmath>
+#include <map>
 #include <random>
 
 #include "formats/mesh/mesh_test_support.h"
@@ -160,9 +161,24 @@ TEST(Polygon, AWallWithAHoleKeepsTheHoleOpen) {
   EXPECT_DOUBLE_EQ(area, 12.0 - 2.0);
 }
 
-TEST(Polygon, NonPlanarPolygonsAreFlagged) {
+TEST(Polygon, NonPlanarPolygonsAreFlaggedAndKeepTheirWholeOutline) {
   EXPECT_TRUE(triangulated({{0, 0, 0}, {1, 0, 0}, {1, 1, 0.5}, {0, 1, 0}}).nonPlanar);
   EXPECT_FALSE(triangulated({{0, 0, 0}, {1, 0, 0}, {1, 1, 1e-6}, {0, 1, 0}}).nonPlanar);
+  // A square with a fifth corner raised over one side (trimesh's polygonfaces.obj): seen along
+  // the normal's largest axis the raised corner lies on the square's side. Its triangle has no
+  // area there but has in space, and is kept: 3 triangles whose edges are the outline's once
+  // and the diagonals' twice, a surface bounded by the whole outline.
+  const std::vector<Point3> raised = {{-500, 0, 500}, {500, 0, 500}, {500, 0, -500}, {-500, 0, -500}, {0, 500, -500}};
+  const auto t = triangulated(raised);
+  EXPECT_TRUE(t.nonPlanar);
+  const auto triangles = trianglesOf(t, raised.size());
+  ASSERT_EQ(triangles.size(), 3u);
+  std::map<std::pair<uint32_t, uint32_t>, int> edges;
+  for (const auto& tri : triangles)
+    for (int k = 0; k < 3; ++k) ++edges[std::minmax(tri[k], tri[(k + 1) % 3])];
+  for (uint32_t k = 0; k < raised.size(); ++k) EXPECT_EQ((edges[std::minmax(k, (k + 1) % 5)]), 1) << k;
+  for (const auto& [edge, uses] : edges)
+    if (edge.second - edge.first != 1 && edge != std::pair<uint32_t, uint32_t>{0, 4}) EXPECT_EQ(uses, 2) << edge.first << "-" << edge.second;
 }
 
 TEST(Polygon, SelfIntersectingOutlinesEndWithoutHanging) {
