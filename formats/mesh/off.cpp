@@ -105,7 +105,14 @@ class OffParser final : public IndexedMeshParser {
     std::string_view line = contentLine("the OFF header");
     const char* p = line.data();
     const char* end = line.data() + line.size();
-    if (!isOffMagic(text::nextWord(p, end))) fail("not an OFF file (no 'OFF' header)");
+    std::string_view magic = text::nextWord(p, end);
+    // "OFF8 6 12": the counts written against the magic (trimesh's tests have one).
+    const size_t digits = magic.find_first_of("0123456789");
+    if (digits != std::string_view::npos && digits > 0) {
+      p = magic.data() + digits;
+      magic = magic.substr(0, digits);
+    }
+    if (!isOffMagic(magic)) fail("not an OFF file (no 'OFF' header)");
     p = text::skipBlanks(p, end);
     if (std::string_view(p, static_cast<size_t>(end - p)).starts_with("BINARY")) fail("binary OFF is not supported");
     // The counts may follow "OFF" on the same line or stand on the next one.

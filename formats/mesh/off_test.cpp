@@ -84,3 +84,16 @@ TEST(OffReader, LinesPastTheDeclaredFacesAreAnError) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(OffReader, CountsWrittenAgainstTheMagicRead) {
+  // trimesh's whitespace.off begins "\t   OFF8 6 12 # or nah".
+  const std::string path = writeFile("glued.off", "\t   OFF3 1 0 # or nah\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_EQ(streamAll(path).size(), 1u);
+  EXPECT_NE(streamError(writeFile("not.off", "4OFF 3 1 0\n")).find("not an OFF file"), std::string::npos);
+}
+
+}  // namespace svodag

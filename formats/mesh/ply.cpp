@@ -3,6 +3,7 @@
 // or triangle strips (a `tristrips` element instead of `face`). The body is
 // parsed straight from the mapped file, one element record at a time, and
 // must end where the header's counts say.
+#include <algorithm>
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -145,7 +146,7 @@ class PlyParser final : public IndexedMeshParser {
 
   std::string place() const override {
     if (current_ >= elements_.size()) return path_;
-    return path_ + ": " + elements_[current_].name + " " + std::to_string(record_ - 1);
+    return path_ + ": " + elements_[current_].name + " " + std::to_string(record_ - 1) + midLineNote();
   }
 
   Item next(Point3& vertex, std::vector<int64_t>& polygon) override {
@@ -343,7 +344,10 @@ class PlyParser final : public IndexedMeshParser {
   }
 
   void readVertex(const PlyElement& e, Point3& vertex) {
-    if (encoding_ == PlyEncoding::Ascii) return readAsciiVertex(e, vertex);
+    if (encoding_ == PlyEncoding::Ascii) {
+      recordStart_ = p_;
+      return readAsciiVertex(e, vertex);
+    }
     const char* record = p_;
     if (e.fixedBytes > 0) {
       need(e, record, e.fixedBytes);
@@ -366,7 +370,10 @@ class PlyParser final : public IndexedMeshParser {
   }
 
   void readFace(const PlyElement& e, std::vector<int64_t>& polygon) {
-    if (encoding_ == PlyEncoding::Ascii) return readAsciiFace(e, polygon);
+    if (encoding_ == PlyEncoding::Ascii) {
+      recordStart_ = p_;
+      return readAsciiFace(e, polygon);
+    }
     const char* record = p_;
     for (size_t k = 0; k < e.properties.size(); ++k) {
       const PlyProperty& p = e.properties[k];
@@ -394,11 +401,13 @@ class PlyParser final : public IndexedMeshParser {
 
   void skipElement(const PlyElement& e) {
     if (encoding_ == PlyEncoding::Ascii) {
-      for (; record_ < e.count; ++record_)
+      for (; record_ < e.count; ++record_) {
+        recordStart_ = p_;
         for (const PlyProperty& p : e.properties) {
           const uint64_t n = p.isList ? asciiListLength(e) : 1;
           for (uint64_t j = 0; j < n; ++j) asciiSkipWord(e);
         }
+      }
       return;
     }
     if (e.fixedBytes > 0) {
@@ -426,8 +435,18 @@ class PlyParser final : public IndexedMeshParser {
 
   // --- ASCII -----------------------------------------------------------------
 
+  // Writers put an ASCII record on a line; one that begins mid-line follows
+  // a line with more values than the header's properties, which explains
+  // whatever is wrong with it.
+  std::string midLineNote() const {
+    if (encoding_ != PlyEncoding::Ascii || !recordStart_ || recordStart_ == body_) return "";
+    const char* first = text::skipSpace(recordStart_, file_.end());
+    if (std::any_of(recordStart_, first, [](char c) { return c == '\n' || c == '\r'; })) return "";
+    return " (it begins mid-line: the line before holds more values than the header declares)";
+  }
+
   [[noreturn]] void asciiError(const PlyElement& e, const std::string& fault) const {
-    throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": " + fault);
+    throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + midLineNote() + ": " + fault);
   }
 
   const char* asciiWord(const PlyElement& e) {
@@ -508,6 +527,7 @@ class PlyParser final : public IndexedMeshParser {
   uint64_t axisOffset_[3] = {0, 0, 0};  // within a fixed-size binary record
   int indexProperty_ = -1;
   const char* p_ = nullptr;
+  const char* recordStart_ = nullptr;  // of the ASCII vertex or face being read
   size_t current_ = 0;   // element being read
   uint64_t record_ = 0;  // record of it being read
 };

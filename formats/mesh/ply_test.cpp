@@ -269,3 +269,22 @@ TEST(PlyReader, RecordsPastTheDeclaredCountsAreAnError) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(PlyReader, ARecordThatBeginsMidLineSaysSo) {
+  // trimesh's fuze_ascii.ply: the header declares 4 colour bytes after the texture
+  // coordinates, the lines hold a list of 9; the next face is then read from that list.
+  std::string ply = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                    "element face 2\nproperty list uchar int vertex_indices\nproperty uchar red\nproperty uchar green\n"
+                    "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2 4 1 1 1 1\n3 0 1 2 4 1 1 1 1\n";
+  const std::string path = writeFile("fuze.ply", ply);
+  EXPECT_NE(streamError(path).find("fuze.ply: face 1 (it begins mid-line: the line before holds more values than the "
+                                   "header declares): 1 vertices, a face needs 3"),
+            std::string::npos)
+      << streamError(path);
+}
+
+}  // namespace svodag
