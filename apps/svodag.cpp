@@ -53,6 +53,7 @@ int runVerify(const std::string& path) {
 }
 
 void printReport(const BuildOptions& build, const BuildReport& r) {
+  for (const std::string& warning : r.inputWarnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
   for (const std::string& skipped : r.skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
   if (r.skippedTriangles > 0)
     std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
@@ -239,7 +240,9 @@ int main(int argc, char** argv) {
     if (*convertCmd) {
       refuseToReplace(out, force);
       const InputFile input(in);  // refused before its extension is looked at if it is not a regular file
-      writeBinaryPly(readMesh(in), out);
+      std::vector<std::string> warnings;
+      writeBinaryPly(readMesh(in, &warnings), out);
+      for (const std::string& warning : warnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
       return 0;
     }
   } catch (...) {
