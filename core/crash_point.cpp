@@ -16,8 +16,8 @@ struct CrashSchedule {
   long long at = 0;  // 0: never
   std::atomic<long long> calls{0};
 
-  CrashSchedule() {
-    const char* spec = std::getenv("SVODAG_CRASH_AT");
+  explicit CrashSchedule(const char* variable) {
+    const char* spec = std::getenv(variable);
     if (!spec) return;
     const char* colon = std::strrchr(spec, ':');
     if (!colon) return;
@@ -26,17 +26,25 @@ struct CrashSchedule {
   }
 };
 
-CrashSchedule& schedule() {
-  static CrashSchedule s;
+CrashSchedule& crashSchedule() {
+  static CrashSchedule s("SVODAG_CRASH_AT");
   return s;
+}
+
+CrashSchedule& stopSchedule() {
+  static CrashSchedule s("SVODAG_STOP_AT");
+  return s;
+}
+
+bool isDue(CrashSchedule& s, const char* name) {
+  return s.at > 0 && s.name == name && s.calls.fetch_add(1) + 1 == s.at;
 }
 
 }  // namespace
 
 void crashPoint(const char* name) {
-  CrashSchedule& s = schedule();
-  if (s.at <= 0 || s.name != name) return;
-  if (s.calls.fetch_add(1) + 1 == s.at) ::raise(SIGKILL);
+  if (isDue(crashSchedule(), name)) ::raise(SIGKILL);
+  if (isDue(stopSchedule(), name)) ::raise(SIGSTOP);
 }
 
 }  // namespace svodag

@@ -3,6 +3,7 @@
 add_library(svodag_formats
   encodings.cpp
   file_io.cpp
+  file_mapping.cpp
   mesh/draco.cpp
   mesh/indexed_mesh.cpp
   mesh/mapped_file.cpp

@@ -14,6 +14,7 @@
 #include <memory>
 #include <vector>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
@@ -209,18 +210,21 @@ SvdagFile SvdagFile::open(const std::string& path) {
     throw Error(ErrorKind::Io, path + ": not a regular file");
   }
   const size_t size = static_cast<size_t>(st.st_size);
-  if (size > 0) {
-    void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
-    if (map == MAP_FAILED) {
-      const int err = errno;
-      ::close(fd);
-      throw Error(ErrorKind::Io, path + ": cannot map: " + std::strerror(err));
-    }
-    file.mapping_ = map;
-    file.mappedBytes_ = size;
+  try {
+    file.mapping_ = FileMapping(fd, size, path);
+  } catch (...) {
+    ::close(fd);
+    throw;
   }
   ::close(fd);
-  file.contents_ = parseSvdag(std::span<const uint8_t>(static_cast<const uint8_t*>(file.mapping_), size), path);
+  try {
+    file.contents_ = parseSvdag(file.bytes(), path);
+  } catch (const Error&) {
+    file.throwIfChanged();  // zero pages where the file was cut short: its change is the fault
+    throw;
+  }
+  file.throwIfChanged();
+  crashPoint("svdag-validated");  // tests/file_changed_test.sh truncates the file here, before it is traced
   return file;
 }
 
@@ -229,14 +233,11 @@ SvdagFile::SvdagFile(SvdagFile&& other) noexcept { *this = std::move(other); }
 SvdagFile& SvdagFile::operator=(SvdagFile&& other) noexcept {
   std::swap(path_, other.path_);
   std::swap(mapping_, other.mapping_);
-  std::swap(mappedBytes_, other.mappedBytes_);
   std::swap(contents_, other.contents_);
   return *this;
 }
 
-SvdagFile::~SvdagFile() {
-  if (mapping_) ::munmap(mapping_, mappedBytes_);
-}
+SvdagFile::~SvdagFile() = default;
 
 uint64_t writeSvdag(const std::string& path, const DagView& dag, const WorldTransform& transform,
                     const std::string& metadataJson, const WriteOptions& write) {

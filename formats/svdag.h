@@ -12,6 +12,7 @@
 
 #include "core/dag.h"
 #include "core/world.h"
+#include "formats/file_mapping.h"
 
 namespace svodag {
 
@@ -41,13 +42,15 @@ class SvdagFile {
   const SvdagContents& contents() const { return contents_; }
   const std::string& path() const { return path_; }
   // The file's bytes (the mapping): offsets of the views in contents().
-  std::span<const uint8_t> bytes() const { return {static_cast<const uint8_t*>(mapping_), mappedBytes_}; }
+  std::span<const uint8_t> bytes() const { return {mapping_.data(), size_t(mapping_.size())}; }
+  // Error(Io) when the file was cut short or rewritten since it was opened:
+  // what was read from it since then is not to be trusted (FileMapping).
+  void throwIfChanged() const { mapping_.throwIfChanged(); }
 
  private:
   SvdagFile() = default;
   std::string path_;
-  void* mapping_ = nullptr;
-  size_t mappedBytes_ = 0;
+  FileMapping mapping_;
   SvdagContents contents_;
 };
 

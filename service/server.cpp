@@ -546,7 +546,9 @@ struct Server::State {
           scene.width = width, scene.height = height;
           scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
           scene.threads = 1;
-          writeImage(render(*tracer, file.contents().transform, scene), path);
+          const Image image = render(*tracer, file.contents().transform, scene);
+          file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
+          writeImage(image, path);
           prunePreviews(dir, path);
         } catch (const Error& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());

@@ -3,6 +3,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp
@@ -34,6 +35,8 @@ add_test(NAME cluster_steps
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME file_changed_while_read
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/file_changed_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume

@@ -27,6 +27,7 @@ DecodedDraco decodeDraco(const MeshSource& source) {
   if (type.value() != draco::TRIANGULAR_MESH) throwInputError(path + ": not a Draco mesh (unknown geometry type)");
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
+  file.throwIfChanged();  // decoded from zero pages: not the file's content
   if (!decoded.ok()) throwInputError(path + ": cannot decode the Draco mesh: " + decoded.status().error_msg_string());
   DecodedDraco result;
   result.mesh = std::move(decoded).value();

@@ -40,17 +40,15 @@ void MappedFile::map(const std::string& path) {
     data_ = "";  // mmap refuses a zero length; an empty view parses the same
     return;
   }
-  void* mapped = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
-  const int err = errno;
-  ::close(fd);  // the mapping keeps the file open
-  if (mapped == MAP_FAILED) throwIoError(path, "cannot map for reading", err);
-  data_ = static_cast<const char*>(mapped);
-  mapped_ = true;
-  ::madvise(mapped, size_, MADV_SEQUENTIAL);
-}
-
-MappedFile::~MappedFile() {
-  if (mapped_) ::munmap(const_cast<char*>(data_), size_);
+  try {
+    mapping_ = FileMapping(fd, size_, path);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);  // the mapping keeps a descriptor of its own
+  data_ = reinterpret_cast<const char*>(mapping_.data());
+  ::madvise(const_cast<char*>(data_), size_, MADV_SEQUENTIAL);
 }
 
 void MappedFile::release(const char* p) {
@@ -58,6 +56,7 @@ void MappedFile::release(const char* p) {
   const uint64_t upTo = static_cast<uint64_t>(p - data_) / page * page;
   if (upTo > released_) ::madvise(const_cast<char*>(data_) + released_, upTo - released_, MADV_DONTNEED);
   released_ = upTo;
+  mapping_.throwIfChanged();  // now and then, the file system's word too (a rewrite of the same size)
 }
 
 }  // namespace svodag

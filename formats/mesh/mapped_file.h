@@ -2,11 +2,15 @@
 // An input mesh file mapped read-only, read once from front to back. Parsing
 // straight from the mapping avoids a copy per byte and lets a 1 GB file
 // stream at memory speed; pages already parsed are handed back as the parse
-// moves on, so the process does not keep the whole file resident.
+// moves on, so the process does not keep the whole file resident. The file
+// may be truncated or rewritten meanwhile: the mapping is a FileMapping
+// (formats/file_mapping.h), and the parse is told so as an I/O error.
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <string_view>
+
+#include "formats/file_mapping.h"
 
 namespace svodag {
 
@@ -24,7 +28,7 @@ class MappedFile {
   explicit MappedFile(const MeshSource& source);
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
-  ~MappedFile();
+  ~MappedFile() = default;
 
   const char* begin() const { return data_; }
   const char* end() const { return data_ + size_; }
@@ -32,10 +36,14 @@ class MappedFile {
   uint64_t offsetOf(const char* p) const { return static_cast<uint64_t>(p - data_); }
 
   // The parse has moved past `p`: drop the pages before it from this process
-  // (cheap to call often; it acts once per few tens of MiB).
+  // (cheap to call often; it acts once per few tens of MiB). Throws
+  // Error(Io) once a read found the file shorter than it was.
   void consumedUpTo(const char* p) {
-    if (mapped_ && static_cast<uint64_t>(p - data_) >= released_ + kReleaseStep) release(p);
+    if (mapping_.faulted()) mapping_.throwIfChanged();
+    if (mapping_.data() && static_cast<uint64_t>(p - data_) >= released_ + kReleaseStep) release(p);
   }
+  // Error(Io) when the file changed since it was mapped (a reader's last check).
+  void throwIfChanged() const { mapping_.throwIfChanged(); }
 
  private:
   static constexpr uint64_t kReleaseStep = uint64_t{64} << 20;
@@ -44,7 +52,7 @@ class MappedFile {
 
   const char* data_ = nullptr;
   uint64_t size_ = 0;
-  bool mapped_ = false;  // data_ is a mapping of size_ bytes that this object owns
+  FileMapping mapping_;  // of the file, when it is one
   uint64_t released_ = 0;
 };
 

@@ -62,7 +62,11 @@ class StlReader {
   }
 
   // The next good triangle; false at the end of the file.
-  bool next(Triangle& t) { return binary_ ? nextBinary(t) : nextAscii(t); }
+  bool next(Triangle& t) {
+    const bool more = binary_ ? nextBinary(t) : nextAscii(t);
+    if (!more) file_.throwIfChanged();
+    return more;
+  }
   uint64_t skipped() const { return skipped_; }
   uint64_t triangleCountHint() const {
     return binary_ ? std::min(triangleCount_, file_.size() / kRecordBytes) : 0;

@@ -9,7 +9,11 @@
 
 namespace svodag {
 
-void throwInputError(const std::string& message) { throw Error(ErrorKind::Input, message); }
+void throwInputError(const std::string& message) {
+  // A parse that read zero pages where the file was cut short: the change is the fault.
+  if (std::string changed = takeChangedFileOnThisThread(); !changed.empty()) throw Error(ErrorKind::Io, changed);
+  throw Error(ErrorKind::Input, message);
+}
 
 MeshFormat meshFormatOf(const std::string& path) {
   const auto dot = path.find_last_of("./");

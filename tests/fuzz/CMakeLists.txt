@@ -36,6 +36,8 @@ set(fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+  ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
+  ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
   ${PROJECT_SOURCE_DIR}/core/dag.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
 )
@@ -43,6 +45,8 @@ set(fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/svdag.h
   ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h
+  ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
+  ${PROJECT_SOURCE_DIR}/core/crash_point.h
   ${PROJECT_SOURCE_DIR}/core/dag.h
   ${PROJECT_SOURCE_DIR}/core/error.h
   ${PROJECT_SOURCE_DIR}/core/morton.h
@@ -75,6 +79,8 @@ set(SVODAG_MESH_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/mesh)
 set(mesh_fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mesh_readers.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+  ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
+  ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj.cpp
@@ -88,6 +94,8 @@ set(mesh_fuzz_sources
 set(mesh_fuzz_headers
   ${PROJECT_SOURCE_DIR}/core/error.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h
+  ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
+  ${PROJECT_SOURCE_DIR}/core/crash_point.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h

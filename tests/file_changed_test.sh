@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# A file truncated in place (same inode, as `cp new old` or `rsync --inplace`
+# do) while svodag has it mapped: the reader fails with an I/O error naming
+# the file, and nothing else dies. Each process is held at a known point
+# with SVODAG_STOP_AT (core/crash_point.h), the file is cut short, and the
+# process is let go.
+#   tests/file_changed_test.sh SVODAG SVODAG_SERVE MESH
+set -euo pipefail
+svodag=$1
+serve=$2
+mesh=$3
+work=$(mktemp -d)
+pid=
+cleanup() {
+  [ -n "$pid" ] && { kill -CONT "$pid" 2>/dev/null; kill -9 "$pid" 2>/dev/null; } || true
+  rm -rf "$work"
+}
+trap cleanup EXIT
+fail() {
+  echo "file_changed_test: FAIL: $*" >&2
+  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
+  exit 1
+}
+# Until PID stops itself at its stop point (state T in /proc/PID/stat).
+wait_stopped() {
+  for _ in $(seq 1200); do
+    local state
+    state=$(sed 's/.*) //' "/proc/$1/stat" 2>/dev/null | cut -d' ' -f1) || fail "process $1 ended before its stop point"
+    [ "$state" = T ] && return 0
+    sleep 0.05
+  done
+  fail "process $1 never reached its stop point"
+}
+
+# --- the build: the mesh cut short while the scan reads it ---------------------------
+cp "$mesh" "$work/scan.ply"
+SVODAG_STOP_AT=file-mapped:1 "$svodag" build "$work/scan.ply" -o "$work/out.svdag" --depth 7 2>"$work/build.err" &
+pid=$!
+wait_stopped "$pid"
+truncate -s 1000 "$work/scan.ply"
+kill -CONT "$pid"
+rc=0
+wait "$pid" || rc=$?
+pid=
+[ "$rc" = 5 ] || fail "the build exited $rc, expected 5 (I/O error): $(cat "$work/build.err")"
+grep -q "scan.ply: the file changed or shrank while being read" "$work/build.err" ||
+  fail "the build's message: $(cat "$work/build.err")"
+[ ! -e "$work/out.svdag" ] || fail "an output was written from a changed input"
+
+# --- the server: a DAG cut short while it is validated, and while it is traced ---------
+root=$work/root
+mkdir -p "$root"
+"$svodag" build "$mesh" -o "$root/keep.svdag" --depth 7 2>/dev/null
+cp "$root/keep.svdag" "$root/cut.svdag"
+cp "$root/keep.svdag" "$root/traced.svdag"
+start_server() { # STOP_AT
+  SVODAG_STOP_AT=$1 setsid "$serve" --root "$root" --port 0 --timeout 5 >"$work/serve.out" 2>"$work/serve.err" &
+  pid=$!
+  port=
+  for _ in $(seq 100); do
+    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
+    [ -n "$port" ] && break
+    sleep 0.1
+  done
+  [ -n "$port" ] || fail "the server did not start"
+  base="http://127.0.0.1:$port"
+}
+status() { curl -s -o "$work/body" -w '%{http_code}' "$base$1"; }
+
+# held_request STOP_AT PATH FILE: GET PATH on a server held at STOP_AT, FILE
+# cut short meanwhile; the request must fail with 500 and say why.
+held_request() {
+  start_server "$1"
+  status "$2" >"$work/code" &
+  local curl_pid=$!
+  wait_stopped "$pid"
+  truncate -s 4096 "$3"
+  kill -CONT "$pid"
+  wait "$curl_pid"
+  [ "$(cat "$work/code")" = 500 ] || fail "GET $2 with $3 cut short: $(cat "$work/code") $(cat "$work/body")"
+  grep -q "the file changed or shrank while being read" "$work/body" || fail "its message: $(cat "$work/body")"
+}
+
+# Validation: the first mapping is cut.svdag's, for GET /v1/dags/cut.
+held_request file-mapped:1 /v1/dags/cut "$root/cut.svdag"
+[ "$(status /v1/dags)" = 200 ] || fail "the listing after it: $(cat "$work/body")"
+grep -q '"id":"keep"' "$work/body" || fail "the listing lacks the whole DAG: $(cat "$work/body")"
+[ "$(status /v1/dags/keep)" = 200 ] && cmp -s "$work/body" "$root/keep.svdag" || fail "another DAG is not served"
+kill -9 "$pid"
+wait "$pid" 2>/dev/null || true
+pid=
+
+# Tracing: the catalogue's check is the first validation of traced.svdag,
+# the preview's own open the second; held there, the file is cut short
+# before it is traced.
+held_request svdag-validated:2 /v1/dags/traced/preview.png "$root/traced.svdag"
+[ "$(status /v1/dags)" = 200 ] || fail "the listing after the preview: $(cat "$work/body")"
+[ "$(status /v1/dags/keep/preview.png)" = 200 ] || fail "another DAG's preview: $(cat "$work/body")"
+kill -0 "$pid" || fail "the server died"
+echo "file_changed_test: ok"
