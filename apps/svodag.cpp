@@ -56,24 +56,27 @@ int runVerify(const std::string& path) {
   return 0;
 }
 
-int runStats(const std::string& path, bool json) {
+int runStats(const std::string& path, bool json, uint64_t memoryLimit) {
   const SvdagFile file = SvdagFile::open(path);
-  const DagStats stats = computeStats(file.contents(), std::filesystem::temp_directory_path().string());
+  const DagStats stats = computeStats(file.contents(), path, std::filesystem::temp_directory_path().string(), memoryLimit);
+  file.throwIfChanged();
   std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
   return 0;
 }
 
-int runExportVdb(const std::string& in, const std::string& out, bool force) {
+int runExportVdb(const std::string& in, const std::string& out, VdbGridType type, uint64_t memoryLimit, bool force) {
   refuseToReplace(out, force);
   const SvdagFile file = SvdagFile::open(in);
-  checkDecodableInMemory(file.contents().dag, in, 16 + 64);  // bricks, and OpenVDB's leaf nodes
-  exportVdb(decodeDag(file.contents().dag), file.contents().transform, out);
+  checkExpansionFits(in, "export", exportVdbBytes(file.contents().dag, type), memoryLimit);
+  const VoxelSet voxels = decodeDag(file.contents().dag);
+  file.throwIfChanged();
+  exportVdb(voxels, file.contents().transform, out, "svodag", type);
   return 0;
 }
 
-int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, bool force) {
+int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, uint64_t memoryLimit, bool force) {
   refuseToReplace(out, force);
-  const uint64_t voxels = importVdbToSvdag(in, out, gridName);
+  const uint64_t voxels = importVdbToSvdag(in, out, gridName, memoryLimit);
   std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());
   return 0;
 }
@@ -97,6 +100,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   const auto tracer = makeDagTracer(file.contents().dag, layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
+  file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
   std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
@@ -225,19 +229,26 @@ int main(int argc, char** argv) {
   auto* statsCmd = app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
   statsCmd->add_option("file", path)->required();
   statsCmd->add_flag("--json", json, "one JSON object instead of tables");
+  const char* expansionMemory = "the most memory the expansion of the DAG may take, e.g. 8G (default: half of the machine's, or of the cgroup limit)";
+  statsCmd->add_option("--memory", memory, expansionMemory);
 
   std::string in, out, gridName;
   bool vdb = false;
   auto* exportCmd = app.add_subcommand("export", "write the voxels in another format");
-  exportCmd->add_flag("--vdb", vdb, "as an OpenVDB MaskGrid")->required();
+  std::string gridType = "bool";
+  exportCmd->add_flag("--vdb", vdb, "as an OpenVDB grid")->required();
   exportCmd->add_option("input", in, "the .svdag file")->required();
   exportCmd->add_option("output", out, "the .vdb file")->required();
+  exportCmd->add_option("--grid-type", gridType, "bool (default: what most readers take, OpenVDB's Python module among them) or mask")
+      ->check(CLI::IsMember({"bool", "mask"}));
+  exportCmd->add_option("--memory", memory, expansionMemory);
   exportCmd->add_flag("-f,--force", force, "replace the output if it exists");
   auto* importCmd = app.add_subcommand("import", "make a .svdag file from another format");
   importCmd->add_flag("--vdb", vdb, "from an OpenVDB grid's active voxels")->required();
   importCmd->add_option("input", in, "the .vdb file")->required();
   importCmd->add_option("-o,--output", out, "the .svdag file")->required();
   importCmd->add_option("--grid", gridName, "the grid to take (default: the first)");
+  importCmd->add_option("--memory", memory, "the most memory OpenVDB's reader and the voxels may take (default: half of the machine's, or of the cgroup limit)");
   importCmd->add_flag("-f,--force", force, "replace the output if it exists");
   Scene renderDefaults;
   int renderThreads = 0;
@@ -317,12 +328,13 @@ int main(int argc, char** argv) {
     }
     if (*infoCmd) return runInfo(path);
     if (*verifyCmd) return runVerify(path);
-    if (*statsCmd) return runStats(path, json);
-    if (*exportCmd) return runExportVdb(in, out, force);
+    const uint64_t expansionLimit = memory.empty() ? defaultMemoryBudget() : parseByteSize(memory, "--memory");
+    if (*statsCmd) return runStats(path, json, expansionLimit);
+    if (*exportCmd) return runExportVdb(in, out, parseVdbGridType(gridType), expansionLimit, force);
     if (*renderCmd)
       return runRender(in, out, renderDefaults, widthOpt->count() + heightOpt->count() + azimuthOpt->count() + elevationOpt->count() + lodOpt->count() > 0,
                        renderThreads, renderLayout, force);
-    if (*importCmd) return runImportVdb(in, out, gridName, force);
+    if (*importCmd) return runImportVdb(in, out, gridName, expansionLimit, force);
     if (*convertCmd) {
       refuseToReplace(out, force);
       writeBinaryPly(readMesh(in), out);

@@ -2,24 +2,71 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
+#include "core/error.h"
 #include "core/svo.h"
 #include "formats/encodings.h"
 #include "formats/vdb.h"
 
 namespace svodag {
 
-DagStats computeStats(const SvdagContents& file, const std::string& scratchDir) {
+namespace {
+
+std::string aboutBytes(uint64_t bytes) {
+  const char* units[] = {"bytes", "KB", "MB", "GB", "TB", "PB", "EB"};
+  double value = double(bytes);
+  int unit = 0;
+  while (value >= 1000 && unit < 6) value /= 1000, ++unit;
+  char text[32];
+  std::snprintf(text, sizeof text, unit == 0 ? "%.0f %s" : "%.1f %s", value, units[unit]);
+  return text;
+}
+
+uint64_t saturatingSum(std::initializer_list<double> parts) {
+  double sum = 0;
+  for (double p : parts) sum += p;
+  return sum >= 1.8e19 ? UINT64_MAX : uint64_t(sum);
+}
+
+}  // namespace
+
+uint64_t exportVdbBytes(const DagView& dag, VdbGridType type) {
+  const double bricks = double(countTree(dag).svoNodesPerLevel.back());
+  return saturatingSum({bricks * sizeof(Brick), double(vdbGridBytes(dag, type))});
+}
+
+uint64_t statsBytes(const DagView& dag) {
+  const std::vector<uint64_t> svoNodes = countTree(dag).svoNodesPerLevel;
+  double interior = 0;
+  for (size_t l = 0; l + 1 < svoNodes.size(); ++l) interior += double(svoNodes[l]);
+  const double leaves = double(svoNodes.back());
+  const double tree = interior * sizeof(SvoNode) + leaves * sizeof(uint64_t);
+  double largestEncoding = 0;
+  for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo})
+    largestEncoding = std::max(largestEncoding, double(svoEncodingBytes(e, uint64_t(std::min(interior, 1.8e19)), svoNodes.back())));
+  double dagBytes = double(dag.leaves.size_bytes());
+  for (auto words : dag.interior) dagBytes += double(words.size_bytes());
+  const double grid = double(vdbGridBytes(dag, VdbGridType::Mask));
+  return saturatingSum({leaves * sizeof(Brick), std::max({tree + largestEncoding, 2 * dagBytes, grid})});
+}
+
+void checkExpansionFits(const std::string& what, const std::string& task, uint64_t bytes, uint64_t limit) {
+  if (bytes > limit)
+    throw Error(ErrorKind::Usage, what + ": " + task + " would need about " + aboutBytes(bytes) + " of memory; the limit is " +
+                                      aboutBytes(limit) + " (--memory raises it)");
+}
+
+DagStats computeStats(const SvdagContents& file, const std::string& name, const std::string& scratchDir, uint64_t memoryLimit) {
+  checkExpansionFits(name, "stats", statsBytes(file.dag), memoryLimit);
   DagStats stats;
   stats.depth = file.dag.depth;
   stats.voxels = file.voxelCount;
   stats.dagNodesPerLevel = dagNodesPerLevel(file.dag);
   stats.svoNodesPerLevel = countTree(file.dag).svoNodesPerLevel;
 
-  // The voxels, their octree and the largest encoding are held at once.
-  checkDecodableInMemory(file.dag, "the file", 16 + 16 + 40);
   const VoxelSet voxels = decodeDag(file.dag);
   {
     const Svo svo = buildSvo(voxels);

@@ -1,15 +1,23 @@
 #include "formats/vdb.h"
 
 #include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
 
 #include <bit>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <csignal>
+#include <cstring>
 #include <filesystem>
 #include <mutex>
 #include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/vdb_bricks.h"
 
 namespace svodag {
@@ -21,18 +29,39 @@ void initializeOpenVdb() {
   std::call_once(once, [] { openvdb::initialize(); });
 }
 
-openvdb::MaskGrid::Ptr makeMaskGrid(const VoxelSet& voxels, const WorldTransform& transform, const std::string& name) {
+// The k of kSmallestVdbVoxel's rule: file coordinates are world * 2^k.
+int scaleExponentFor(double voxelSize) {
+  int k = 0;
+  while (std::ldexp(voxelSize, k) < kSmallestVdbVoxel) ++k;
+  return k;
+}
+
+template <class GridT>
+typename GridT::Ptr makeGrid(const VoxelSet& voxels, const WorldTransform& transform, const std::string& name,
+                             const std::string& path) {
   initializeOpenVdb();
-  auto grid = openvdb::MaskGrid::create();
+  const int k = scaleExponentFor(transform.voxelSize);
+  const double voxelSize = std::ldexp(transform.voxelSize, k);
+  openvdb::Vec3d centre;
+  for (int a = 0; a < 3; ++a) centre[a] = std::ldexp(transform.origin[a], k) + 0.5 * voxelSize;
+  // OpenVDB recovers the scale as (origin + scale) - origin: an origin 2^52
+  // voxels or more from zero leaves nothing of it.
+  for (int a = 0; a < 3; ++a)
+    if (!(std::abs(transform.origin[a]) < std::ldexp(transform.voxelSize, 52))) {
+      char text[160];
+      std::snprintf(text, sizeof text, ": the origin %.17g lies 2^52 voxels (of %.17g) or more from 0, more than OpenVDB's transform can hold",
+                    transform.origin[a], transform.voxelSize);
+      throw Error(ErrorKind::Usage, path + text);
+    }
+  auto grid = GridT::create();
   grid->setName(name);
-  auto xform = openvdb::math::Transform::createLinearTransform(transform.voxelSize);
-  xform->postTranslate(openvdb::Vec3d(transform.origin[0] + 0.5 * transform.voxelSize,
-                                      transform.origin[1] + 0.5 * transform.voxelSize,
-                                      transform.origin[2] + 0.5 * transform.voxelSize));
+  auto xform = openvdb::math::Transform::createLinearTransform(voxelSize);
+  xform->postTranslate(centre);
   grid->setTransform(xform);
   grid->setGridClass(openvdb::GRID_UNKNOWN);
   grid->insertMeta("svodag_depth", openvdb::Int32Metadata(voxels.depth));
-  activateVoxels(*grid, voxels);
+  if (k > 0) grid->insertMeta("svodag_world_scale", openvdb::DoubleMetadata(std::ldexp(1.0, -k)));
+  activateVoxels(*grid, voxels, true);
   return grid;
 }
 
@@ -46,12 +75,42 @@ void writeGrid(const openvdb::GridBase::Ptr& grid, const std::string& path) {
   }
 }
 
+template <class GridT>
+uint64_t gridBytes(const std::vector<uint64_t>& nodesPerLevel, int depth) {
+  using Root = typename GridT::TreeType::RootNodeType;
+  using Upper = typename Root::ChildNodeType;   // 4096^3
+  using Lower = typename Upper::ChildNodeType;  // 128^3
+  using Leaf = typename Lower::ChildNodeType;   // 8^3
+  // A node of side 2^s is the DAG's node of level depth - s (one node when
+  // the grid is smaller). Each is allocated on its own: 16 bytes of heap
+  // header; a root entry is a std::map node of about 64 bytes.
+  auto nodes = [&](int log2Side) { return depth - log2Side <= 0 ? 1.0 : double(nodesPerLevel[size_t(depth - log2Side)]); };
+  const double bytes = nodes(Leaf::TOTAL) * double(sizeof(Leaf) + 16) + nodes(Lower::TOTAL) * double(sizeof(Lower) + 16) +
+                       nodes(Upper::TOTAL) * double(sizeof(Upper) + 16 + 64) + double(sizeof(GridT));
+  return bytes >= 1.8e19 ? UINT64_MAX : uint64_t(bytes);
+}
+
 }  // namespace
 
-void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path, const std::string& gridName) {
+VdbGridType parseVdbGridType(const std::string& name) {
+  if (name == "bool") return VdbGridType::Bool;
+  if (name == "mask") return VdbGridType::Mask;
+  throw Error(ErrorKind::Usage, "--grid-type " + name + ": want bool or mask");
+}
+
+uint64_t vdbGridBytes(const DagView& dag, VdbGridType type) {
+  const std::vector<uint64_t> nodes = countTree(dag).svoNodesPerLevel;
+  return type == VdbGridType::Bool ? gridBytes<openvdb::BoolGrid>(nodes, dag.depth) : gridBytes<openvdb::MaskGrid>(nodes, dag.depth);
+}
+
+void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path, const std::string& gridName,
+               VdbGridType type) {
   checkCanonical(voxels, "OpenVDB export");
   const std::string temporary = path + ".tmp-" + std::to_string(::getpid());
-  writeGrid(makeMaskGrid(voxels, transform, gridName), temporary);
+  if (type == VdbGridType::Bool)
+    writeGrid(makeGrid<openvdb::BoolGrid>(voxels, transform, gridName, path), temporary);
+  else
+    writeGrid(makeGrid<openvdb::MaskGrid>(voxels, transform, gridName, path), temporary);
   // OpenVDB writes through a stream; flush its bytes to disk before the rename.
   const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
   const bool flushed = fd >= 0 && ::fsync(fd) == 0;
@@ -69,7 +128,7 @@ void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const st
 }
 
 VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& scratchPath) {
-  auto grid = makeMaskGrid(voxels, transform, "svodag");
+  auto grid = makeGrid<openvdb::MaskGrid>(voxels, transform, "svodag", scratchPath);
   VdbSizes sizes;
   sizes.memUsageBytes = grid->memUsage();
   writeGrid(grid, scratchPath);
@@ -78,7 +137,84 @@ VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, con
   return sizes;
 }
 
-ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName) {
+// ---- Import: OpenVDB reads in a child process -------------------------------------
+//
+// The child sends records through a pipe: 'H' (the grid: depth, voxel size,
+// origin, name), 'K' (a chunk of voxel keys), then 'D' (done, the key count)
+// or 'E' (an Error: kind and message). The parent trusts none of it blindly:
+// sizes are bounded, and a child that dies or stops short is the file's fault.
+
+namespace {
+
+constexpr uint32_t kKeysPerRecord = 1 << 16;
+constexpr uint32_t kLongestText = 1 << 16;
+
+std::string corrupt(const std::string& path, const std::string& why) {
+  return path + ": corrupt or unreadable OpenVDB file (" + why + ")";
+}
+
+class PipeWriter {
+ public:
+  explicit PipeWriter(int fd) : fd_(fd) {}
+  void bytes(const void* data, size_t n) {
+    const char* p = static_cast<const char*>(data);
+    while (n > 0) {
+      const ssize_t w = ::write(fd_, p, n);
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) ::_exit(3);  // the parent is gone
+      p += w, n -= size_t(w);
+    }
+  }
+  template <class T>
+  void value(const T& v) { bytes(&v, sizeof v); }
+  void text(const std::string& s) {
+    const uint32_t n = uint32_t(std::min<size_t>(s.size(), kLongestText));
+    value(n);
+    bytes(s.data(), n);
+  }
+
+ private:
+  int fd_;
+};
+
+class PipeReader {
+ public:
+  PipeReader(int fd, const std::string& path) : fd_(fd), path_(path) {}
+  // False at the end of the stream before the first byte of a value.
+  bool bytes(void* data, size_t n, bool endAllowed = false) {
+    char* p = static_cast<char*>(data);
+    size_t done = 0;
+    while (done < n) {
+      const ssize_t r = ::read(fd_, p + done, n - done);
+      if (r < 0 && errno == EINTR) continue;
+      if (r < 0) throwIoError(path_, "cannot read from the OpenVDB reader process", errno);
+      if (r == 0) {
+        if (done == 0 && endAllowed) return false;
+        ended_ = true;
+        return false;
+      }
+      done += size_t(r);
+    }
+    return true;
+  }
+  template <class T>
+  bool value(T& v) { return bytes(&v, sizeof v); }
+  bool text(std::string& s) {
+    uint32_t n = 0;
+    if (!value(n) || n > kLongestText) return false;
+    s.resize(n);
+    return bytes(s.data(), n);
+  }
+  bool endedEarly() const { return ended_; }
+
+ private:
+  int fd_;
+  const std::string& path_;
+  bool ended_ = false;
+};
+
+// What the child does: the old importVdb, with its output sent as records.
+void readGridInChild(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit, PipeWriter& out) {
   initializeOpenVdb();
   openvdb::GridBase::Ptr grid;
   try {
@@ -94,8 +230,9 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     }
     file.close();
   } catch (const openvdb::Exception& e) {
-    throw Error(ErrorKind::Input, path + ": OpenVDB could not read the file: " + e.what());
+    throw Error(ErrorKind::Input, corrupt(path, std::string("OpenVDB: ") + e.what()));
   }
+  if (!grid) throw Error(ErrorKind::Input, corrupt(path, "OpenVDB read no grid"));
   const std::string where = path + ": grid '" + grid->getName() + "'";
 
   // world = index * M in OpenVDB's row-vector convention: the 3x3 part must
@@ -106,16 +243,16 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   const double voxelSize = m(0, 0);
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
-      if (!(voxelSize > 0) || std::abs(m(i, j) - (i == j ? voxelSize : 0.0)) > 1e-12 * voxelSize)
+      if (!(voxelSize > 0) || !std::isfinite(voxelSize) || !(std::abs(m(i, j) - (i == j ? voxelSize : 0.0)) <= 1e-12 * voxelSize))
         throw Error(ErrorKind::Input, where + ": the transform is not an axis-aligned uniform scale and translation");
 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
-  // Active tiles expand to voxels: refuse what would not fit in memory.
-  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
-  if (double(grid->activeVoxelCount()) * 8 > 0.5 * memory)
-    throw Error(ErrorKind::Input, where + ": " + std::to_string(grid->activeVoxelCount()) +
-                                      " active voxels are more than this machine can import in memory");
+  // Active tiles expand to voxels, 8 bytes each on their way: refuse what would not fit.
+  if (double(grid->activeVoxelCount()) * 8 > double(memoryLimit))
+    throw Error(ErrorKind::Usage, where + ": " + std::to_string(grid->activeVoxelCount()) +
+                                      " active voxels would need more than the limit of " + std::to_string(memoryLimit >> 20) +
+                                      " MiB to import (--memory raises it)");
   openvdb::Coord shift(0, 0, 0);
   int depth = -1;
   const auto meta = grid->getMetadata<openvdb::Int32Metadata>("svodag_depth");
@@ -136,16 +273,44 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
       throw Error(ErrorKind::Input, where + ": active voxels span " + std::to_string(extent) + " voxels, more than 2^" +
                                         std::to_string(kMaxDepth));
   }
+  // Written in scaled units (kSmallestVdbVoxel): back to the world's.
+  double scale = 1.0;
+  if (const auto s = grid->getMetadata<openvdb::DoubleMetadata>("svodag_world_scale")) {
+    if (!(s->value() > 0) || !std::isfinite(s->value()))
+      throw Error(ErrorKind::Input, where + ": svodag_world_scale " + std::to_string(s->value()) + " is not a positive number");
+    scale = s->value();
+  }
+  WorldTransform transform;
+  transform.voxelSize = voxelSize * scale;
+  for (int a = 0; a < 3; ++a) transform.origin[a] = (m(3, a) + (double(shift[a]) - 0.5) * voxelSize) * scale;
+  if (!transform.isValid()) throw Error(ErrorKind::Input, where + ": the transform gives no finite origin and voxel size");
 
-  ImportedVolume out;
-  out.gridName = grid->getName();
-  out.voxels.depth = depth;
-  out.transform.voxelSize = voxelSize;
-  for (int a = 0; a < 3; ++a) out.transform.origin[a] = m(3, a) + (double(shift[a]) - 0.5) * voxelSize;
+  out.value('H');
+  out.value(int32_t(depth));
+  out.value(transform.voxelSize);
+  for (int a = 0; a < 3; ++a) out.value(transform.origin[a]);
+  out.text(grid->getName());
 
   std::vector<uint64_t> keys;
+  keys.reserve(kKeysPerRecord);
+  uint64_t sent = 0;
+  auto flush = [&] {
+    out.value('K');
+    out.value(uint32_t(keys.size()));
+    out.bytes(keys.data(), keys.size() * sizeof(uint64_t));
+    sent += keys.size();
+    keys.clear();
+  };
+  const int64_t side = int64_t{1} << depth;
   auto addVoxel = [&](const openvdb::Coord& c) {
-    keys.push_back(mortonEncode({uint32_t(c.x() - shift.x()), uint32_t(c.y() - shift.y()), uint32_t(c.z() - shift.z())}));
+    int64_t local[3];
+    for (int a = 0; a < 3; ++a) local[a] = int64_t(c[a]) - int64_t(shift[a]);
+    // A tree whose nodes disagree with its own bounding box.
+    if (local[0] < 0 || local[1] < 0 || local[2] < 0 || local[0] >= side || local[1] >= side || local[2] >= side)
+      throw Error(ErrorKind::Input, corrupt(path, "active voxel (" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " +
+                                                      std::to_string(c.z()) + ") lies outside the grid's active bounding box"));
+    keys.push_back(mortonEncode({uint32_t(local[0]), uint32_t(local[1]), uint32_t(local[2])}));
+    if (keys.size() == kKeysPerRecord) flush();
   };
   const bool known = grid->apply<openvdb::GridTypes>([&](const auto& typed) {
     for (auto it = typed.tree().cbeginValueOn(); it; ++it) {
@@ -158,7 +323,140 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     }
   });
   if (!known) throw Error(ErrorKind::Input, where + ": grid type '" + grid->type() + "' is not supported");
-  out.voxels = voxelSetFromKeys(depth, std::move(keys));
+  if (!keys.empty()) flush();
+  out.value('D');
+  out.value(sent);
+}
+
+// The address space the process has mapped now (/proc/self/statm), 0 if unknown.
+uint64_t mappedBytes() {
+  uint64_t pages = 0;
+  if (FILE* f = std::fopen("/proc/self/statm", "r")) {
+    if (std::fscanf(f, "%lu", &pages) != 1) pages = 0;
+    std::fclose(f);
+  }
+  return pages * uint64_t(::sysconf(_SC_PAGESIZE));
+}
+
+[[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit, int fd) {
+  // One thread: a forked child has none of the parent's worker threads.
+  tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
+  // A corrupt size fails an allocation here instead of growing past the limit.
+  const rlim_t limit = rlim_t(mappedBytes() + memoryLimit);
+  const struct rlimit addressSpace{limit, limit};
+  ::setrlimit(RLIMIT_AS, &addressSpace);
+  PipeWriter out(fd);
+  int kind = 0;
+  std::string message;
+  try {
+    readGridInChild(path, gridName, memoryLimit, out);
+    ::_exit(0);
+  } catch (const Error& e) {
+    kind = int(e.kind() == ErrorKind::Internal ? ErrorKind::Input : e.kind());
+    message = e.kind() == ErrorKind::Internal ? corrupt(path, e.what()) : e.what();
+  } catch (const std::bad_alloc&) {
+    kind = int(ErrorKind::Input);
+    message = corrupt(path, "reading it asks for more than the limit of " + std::to_string(memoryLimit >> 20) +
+                                " MiB: a corrupt size, or a grid larger than --memory");
+  } catch (const std::exception& e) {
+    kind = int(ErrorKind::Input);
+    message = corrupt(path, e.what());
+  }
+  out.value('E');
+  out.value(int32_t(kind));
+  out.text(message);
+  ::_exit(0);
+}
+
+std::string describeEnd(int status) {
+  if (WIFSIGNALED(status)) {
+    const int signal = WTERMSIG(status);
+    const char* name = sigabbrev_np(signal);
+    return std::string("the reader was killed by signal ") + std::to_string(signal) + (name ? std::string(" (SIG") + name + ")" : "");
+  }
+  return "the reader stopped early with exit status " + std::to_string(WEXITSTATUS(status));
+}
+
+}  // namespace
+
+ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit) {
+  {
+    // Not the file's content: a missing or unreadable file is an I/O error.
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) throwIoError(path, "cannot open", errno);
+    ::close(fd);
+  }
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
+  const pid_t child = ::fork();
+  if (child < 0) {
+    const int err = errno;
+    ::close(fds[0]), ::close(fds[1]);
+    throwIoError(path, "cannot start the OpenVDB reader (fork)", err);
+  }
+  if (child == 0) {
+    ::close(fds[0]);
+    childMain(path, gridName, memoryLimit, fds[1]);
+  }
+  ::close(fds[1]);
+
+  ImportedVolume out;
+  std::vector<uint64_t> keys;
+  bool haveHeader = false, done = false;
+  std::optional<Error> childError;
+  std::string fault;  // the stream broke its own rules
+  PipeReader in(fds[0], path);
+  try {
+    char tag = 0;
+    while (!done && !childError && fault.empty() && in.bytes(&tag, 1, /*endAllowed=*/true)) {
+      if (tag == 'H' && !haveHeader) {
+        int32_t depth = 0;
+        if (!in.value(depth) || !in.value(out.transform.voxelSize) || !in.value(out.transform.origin[0]) ||
+            !in.value(out.transform.origin[1]) || !in.value(out.transform.origin[2]) || !in.text(out.gridName))
+          break;
+        if (depth < kMinDepth || depth > kMaxDepth) fault = "depth " + std::to_string(depth);
+        out.voxels.depth = depth;
+        haveHeader = true;
+      } else if (tag == 'K' && haveHeader) {
+        uint32_t n = 0;
+        if (!in.value(n)) break;
+        if (n > kKeysPerRecord) {
+          fault = "a record of " + std::to_string(n) + " keys";
+          break;
+        }
+        const size_t at = keys.size();
+        keys.resize(at + n);
+        if (!in.bytes(keys.data() + at, n * sizeof(uint64_t))) break;
+      } else if (tag == 'D' && haveHeader) {
+        uint64_t sent = 0;
+        if (!in.value(sent)) break;
+        if (sent != keys.size()) fault = "the key count";
+        done = true;
+      } else if (tag == 'E') {
+        int32_t kind = 0;
+        std::string message;
+        if (!in.value(kind) || !in.text(message)) break;
+        const bool knownKind = kind == int(ErrorKind::Usage) || kind == int(ErrorKind::Input) || kind == int(ErrorKind::Io);
+        childError = Error(knownKind ? ErrorKind(kind) : ErrorKind::Input, message);
+      } else {
+        fault = std::string("record '") + tag + "'";
+      }
+    }
+  } catch (...) {
+    ::close(fds[0]);
+    ::kill(child, SIGKILL);
+    ::waitpid(child, nullptr, 0);
+    throw;
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (childError) throw *childError;
+  const bool exitedWell = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+  if (!done || !exitedWell || !fault.empty())
+    throw Error(ErrorKind::Input, corrupt(path, !exitedWell ? describeEnd(status) : "the reader's output broke off: " + fault));
+  out.voxels = voxelSetFromKeys(out.voxels.depth, std::move(keys));
   return out;
 }
 

@@ -8,15 +8,37 @@
 #include <optional>
 #include <string>
 
+#include "core/dag.h"
 #include "core/voxel_set.h"
 #include "core/world.h"
 
 namespace svodag {
 
-// Writes a MaskGrid named `gridName` with the voxels active; the depth goes
+// BoolGrid is what most readers take (OpenVDB's Python module, Blender,
+// most tools built on pyopenvdb); MaskGrid is the smaller in memory, and
+// Houdini and the C++ library read it. Active voxels are the voxels; a
+// BoolGrid's active voxels hold true.
+enum class VdbGridType { Bool, Mask };
+VdbGridType parseVdbGridType(const std::string& name);  // "bool" or "mask"; Error(Usage) otherwise
+
+// OpenVDB refuses a transform whose scale's determinant is below 3e-15
+// (a voxel under about 1.44e-5 units). A smaller voxel is written in scaled
+// units: coordinates times 2^k, the least k that makes the voxel at least
+// 2^-16, with 2^-k in the grid's metadata ("svodag_world_scale": true world
+// = file world * scale); import applies it. Powers of two keep it exact.
+constexpr double kSmallestVdbVoxel = 1.0 / 65536;
+
+// Writes a grid named `gridName` with the voxels active; the depth goes
 // into the grid's metadata ("svodag_depth") so that import restores the grid.
 void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path,
-               const std::string& gridName = "svodag");
+               const std::string& gridName = "svodag", VdbGridType type = VdbGridType::Bool);
+
+// What an OpenVDB grid of the DAG's voxels takes in memory, counted from the
+// DAG before any of it is built: every distinct leaf node (8^3), internal
+// node (128^3, 4096^3) and root entry that holds a voxel, at OpenVDB's own
+// node sizes. Isolated bricks each pay for their nodes (a 4096^3 internal
+// node alone is 270 KB); countTree gives the counts from paths per node.
+uint64_t vdbGridBytes(const DagView& dag, VdbGridType type);
 
 struct ImportedVolume {
   VoxelSet voxels;
@@ -25,18 +47,26 @@ struct ImportedVolume {
 };
 
 // Takes the active voxels (and active tiles) of one grid of any standard
-// type: the named one, or the first grid of the file. The transform must be
+// type (BoolGrid and MaskGrid among them): the named one, or the first grid
+// of the file. OpenVDB reads the file in a child process that streams the
+// voxels back: a corrupt file that crashes OpenVDB, or asks it for more
+// memory than there is, is Error(Input) "PATH: corrupt or unreadable OpenVDB
+// file (...)", and svodag goes on. The transform must be
 // an axis-aligned uniform scale and translation. Without svodag metadata the
 // depth is the smallest that holds the active bounding box, whose minimum
 // becomes voxel (0, 0, 0).
-ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName = std::nullopt);
+// The child may take `memoryLimit` bytes beyond what the process has mapped
+// (its address space is limited to that), and a grid whose voxels would take
+// more is refused.
+ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit);
 
 struct VdbSizes {
   uint64_t memUsageBytes = 0;  // MaskGrid::memUsage() in memory
   uint64_t fileBytes = 0;      // the .vdb file OpenVDB writes with its default compression
 };
 
-// Measures the same voxels as an OpenVDB MaskGrid; `scratchPath` is written and removed.
+// Measures the same voxels as an OpenVDB MaskGrid (the seed's comparison);
+// `scratchPath` is written and removed.
 VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& scratchPath);
 
 }  // namespace svodag

@@ -12,9 +12,9 @@
 
 namespace svodag {
 
-// Voxel (i, j, k) becomes the active voxel at index coordinate (i, j, k).
-template <class GridT>
-void activateVoxels(GridT& grid, const VoxelSet& voxels) {
+// Each voxel (i, j, k) as (leaf node, offset) of index coordinate (i, j, k).
+template <class GridT, class SetVoxel>
+void forEachVoxelInLeaves(GridT& grid, const VoxelSet& voxels, SetVoxel set) {
   auto accessor = grid.getAccessor();
   for (const Brick& b : voxels.bricks) {
     const VoxelCoord base = mortonDecode(b.key);
@@ -23,9 +23,23 @@ void activateVoxels(GridT& grid, const VoxelSet& voxels) {
     for (uint64_t m = b.mask; m; m &= m - 1) {
       const VoxelCoord local = mortonDecode(static_cast<uint64_t>(std::countr_zero(m)));
       const openvdb::Coord c = origin.offsetBy(int(local.x), int(local.y), int(local.z));
-      leaf->setValueOn(GridT::TreeType::LeafNodeType::coordToOffset(c));
+      set(*leaf, GridT::TreeType::LeafNodeType::coordToOffset(c));
     }
   }
+}
+
+// Voxel (i, j, k) becomes the active voxel at index coordinate (i, j, k);
+// values stay the background.
+template <class GridT>
+void activateVoxels(GridT& grid, const VoxelSet& voxels) {
+  forEachVoxelInLeaves(grid, voxels, [](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset); });
+}
+
+// The same, each active voxel holding `value` (a BoolGrid's readers look at
+// values: true where the voxels are).
+template <class GridT>
+void activateVoxels(GridT& grid, const VoxelSet& voxels, const typename GridT::ValueType& value) {
+  forEachVoxelInLeaves(grid, voxels, [&](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset, value); });
 }
 
 }  // namespace svodag

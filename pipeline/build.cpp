@@ -950,8 +950,9 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   return p.report;
 }
 
-uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName) {
-  const ImportedVolume volume = importVdb(vdbPath, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName));
+uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName, uint64_t memoryLimit) {
+  const ImportedVolume volume =
+      importVdb(vdbPath, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName), memoryLimit);
   const nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},

@@ -92,6 +92,8 @@ int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = 
 
 // The active voxels of an OpenVDB grid as a .svdag file (same world transform).
 // An empty gridName takes the file's first grid.
-uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName);
+// `memoryLimit`: see importVdb (formats/vdb.h).
+uint64_t importVdbToSvdag(const std::string& vdbPath, const std::string& output, const std::string& gridName,
+                          uint64_t memoryLimit = defaultMemoryBudget());
 
 }  // namespace svodag
