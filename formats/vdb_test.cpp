@@ -162,7 +162,7 @@ TEST(Vdb, BoolAndMaskGridsAreWrittenAndBothImported) {
 
 // Bit flips and truncations of a real file: the import either reads a grid
 // or says the file is at fault, naming it; it never crashes and never
-// reports an internal error (svodag import goes through importVdbToSvdag).
+// reports an internal error (what svodag import --vdb runs).
 TEST(Vdb, CorruptFilesAreTheFilesFaultNeverACrash) {
   const std::string good = scratch("good.vdb");
   exportVdb(testing::randomSurfaceVoxels(6, 9), {{1, 2, 3}, 0.5}, good);
@@ -181,7 +181,7 @@ TEST(Vdb, CorruptFilesAreTheFilesFaultNeverACrash) {
     }
     writeAll(mutant, bytes);
     try {
-      importVdbToSvdag(mutant, output, "", kImportMemory);
+      writeImportedVolume(importVdb(mutant, std::nullopt, kImportMemory), mutant, output);
       ++read;
       EXPECT_FALSE(truncate) << "a truncation to " << bytes.size() << " bytes was read";
     } catch (const Error& e) {

@@ -6,6 +6,7 @@ pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(SQLite3 REQUIRED)
 
 add_library(svodag_service
+  http.cpp
   paths.cpp
   catalog.cpp
   jobs.cpp
@@ -14,4 +15,4 @@ add_library(svodag_service
 add_library(svodag::service ALIAS svodag_service)
 target_link_libraries(svodag_service
   PUBLIC svodag::formats
-  PRIVATE svodag::render PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE svodag::render svodag::image PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)

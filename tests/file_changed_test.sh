@@ -2,7 +2,7 @@
 # A file truncated in place (same inode, as `cp new old` or `rsync --inplace`
 # do) while svodag has it mapped: the reader fails with an I/O error naming
 # the file, and nothing else dies. Each process is held at a known point
-# with SVODAG_STOP_AT (core/crash_point.h), the file is cut short, and the
+# with SVODAG_CRASH_AT=NAME:N:stop (core/crash_point.h), the file is cut short, and the
 # process is let go.
 #   tests/file_changed_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
@@ -34,7 +34,7 @@ wait_stopped() {
 
 # --- the build: the mesh cut short while the scan reads it ---------------------------
 cp "$mesh" "$work/scan.ply"
-SVODAG_STOP_AT=file-mapped:1 "$svodag" build "$work/scan.ply" -o "$work/out.svdag" --depth 7 2>"$work/build.err" &
+SVODAG_CRASH_AT=file-mapped:1:stop "$svodag" build "$work/scan.ply" -o "$work/out.svdag" --depth 7 2>"$work/build.err" &
 pid=$!
 wait_stopped "$pid"
 truncate -s 1000 "$work/scan.ply"
@@ -54,7 +54,7 @@ mkdir -p "$root"
 cp "$root/keep.svdag" "$root/cut.svdag"
 cp "$root/keep.svdag" "$root/traced.svdag"
 start_server() { # STOP_AT
-  SVODAG_STOP_AT=$1 setsid "$serve" --root "$root" --port 0 --timeout 5 >"$work/serve.out" 2>"$work/serve.err" &
+  SVODAG_CRASH_AT=$1:stop setsid "$serve" --root "$root" --port 0 --timeout 5 >"$work/serve.out" 2>"$work/serve.err" &
   pid=$!
   port=
   for _ in $(seq 100); do

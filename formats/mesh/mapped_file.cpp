@@ -13,40 +13,33 @@
 namespace svodag {
 
 MappedFile::MappedFile(const MeshSource& source) {
-  if (!source.bytes) {
-    map(source.path);
-    return;
+  if (source.bytes) {
+    data_ = source.bytes->empty() ? "" : source.bytes->data();
+    size_ = source.bytes->size();
+  } else if (source.fd >= 0) {
+    map(source.fd, source.path);
+  } else {
+    struct stat st {};
+    const int fd = openRegularFile(source.path, st);
+    try {
+      map(fd, source.path);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
+    ::close(fd);  // the mapping keeps the file open
   }
-  data_ = source.bytes->empty() ? "" : source.bytes->data();
-  size_ = source.bytes->size();
 }
 
-void MappedFile::map(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throwIoError(path, "cannot open for reading", errno);
+void MappedFile::map(int fd, const std::string& path) {
   struct stat st {};
-  if (::fstat(fd, &st) != 0) {
-    const int err = errno;
-    ::close(fd);
-    throwIoError(path, "cannot read", err);
-  }
-  if (!S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": cannot read: not a regular file");
-  }
+  if (::fstat(fd, &st) != 0) throwIoError(path, "cannot read", errno);
   size_ = static_cast<uint64_t>(st.st_size);
   if (size_ == 0) {
-    ::close(fd);
     data_ = "";  // mmap refuses a zero length; an empty view parses the same
     return;
   }
-  try {
-    mapping_ = FileMapping(fd, size_, path);
-  } catch (...) {
-    ::close(fd);
-    throw;
-  }
-  ::close(fd);  // the mapping keeps a descriptor of its own
+  mapping_ = FileMapping(fd, size_, path);  // a descriptor of its own: the caller closes fd
   data_ = reinterpret_cast<const char*>(mapping_.data());
   ::madvise(const_cast<char*>(data_), size_, MADV_SEQUENTIAL);
 }
