@@ -17,17 +17,23 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
   c.stats = app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
   c.stats->add_option("file", c.path)->required();
   c.stats->add_flag("--json", c.json, "one JSON object instead of tables");
+  const char* expansionMemory = "the most memory the expansion of the DAG may take, e.g. 8G (default: half of the machine's, or of the cgroup limit)";
+  c.stats->add_option("--memory", c.memory, expansionMemory);
 
   c.exportVdb = app.add_subcommand("export", "write the voxels in another format");
-  c.exportVdb->add_flag("--vdb", c.vdb, "as an OpenVDB MaskGrid")->required();
+  c.exportVdb->add_flag("--vdb", c.vdb, "as an OpenVDB grid")->required();
   c.exportVdb->add_option("input", c.in, "the .svdag file")->required();
   c.exportVdb->add_option("output", c.out, "the .vdb file")->required();
+  c.exportVdb->add_option("--grid-type", c.gridType, "bool (default: what most readers take, OpenVDB's Python module among them) or mask")
+      ->check(CLI::IsMember({"bool", "mask"}));
+  c.exportVdb->add_option("--memory", c.memory, expansionMemory);
   c.exportVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
   c.importVdb = app.add_subcommand("import", "make a .svdag file from another format");
   c.importVdb->add_flag("--vdb", c.vdb, "from an OpenVDB grid's active voxels")->required();
   c.importVdb->add_option("input", c.in, "the .vdb file")->required();
   c.importVdb->add_option("-o,--output", c.out, "the .svdag file")->required();
   c.importVdb->add_option("--grid", c.gridName, "the grid to take (default: the first)");
+  c.importVdb->add_option("--memory", c.memory, "the most memory OpenVDB's reader and the voxels may take (default: half of the machine's, or of the cgroup limit)");
   c.importVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
 }
 

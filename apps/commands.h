@@ -18,6 +18,8 @@ struct VdbCommands {
   std::string path;  // stats
   bool json = false;
   std::string in, out, gridName;  // export, import
+  std::string gridType = "bool";  // export
+  std::string memory;             // all three: the bound on what the expansion or the reader takes
   bool vdb = false, force = false;
   bool chosen() const { return stats->parsed() || exportVdb->parsed() || importVdb->parsed(); }
 };

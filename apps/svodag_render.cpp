@@ -36,6 +36,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   const auto tracer = makeDagTracer(file.contents().dag, layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
+  file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
   std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",

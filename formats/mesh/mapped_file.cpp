@@ -39,15 +39,9 @@ void MappedFile::map(int fd, const std::string& path) {
     data_ = "";  // mmap refuses a zero length; an empty view parses the same
     return;
   }
-  void* mapped = ::mmap(nullptr, size_, PROT_READ, MAP_PRIVATE, fd, 0);
-  if (mapped == MAP_FAILED) throwIoError(path, "cannot map for reading", errno);
-  data_ = static_cast<const char*>(mapped);
-  mapped_ = true;
-  ::madvise(mapped, size_, MADV_SEQUENTIAL);
-}
-
-MappedFile::~MappedFile() {
-  if (mapped_) ::munmap(const_cast<char*>(data_), size_);
+  mapping_ = FileMapping(fd, size_, path);  // a descriptor of its own: the caller closes fd
+  data_ = reinterpret_cast<const char*>(mapping_.data());
+  ::madvise(const_cast<char*>(data_), size_, MADV_SEQUENTIAL);
 }
 
 void MappedFile::release(const char* p) {
@@ -55,6 +49,7 @@ void MappedFile::release(const char* p) {
   const uint64_t upTo = static_cast<uint64_t>(p - data_) / page * page;
   if (upTo > released_) ::madvise(const_cast<char*>(data_) + released_, upTo - released_, MADV_DONTNEED);
   released_ = upTo;
+  mapping_.throwIfChanged();  // now and then, the file system's word too (a rewrite of the same size)
 }
 
 }  // namespace svodag

@@ -78,7 +78,11 @@ class StlReader {
   }
 
   // The next good triangle; false at the end of the file.
-  bool next(Triangle& t) { return binary_ ? nextBinary(t) : nextAscii(t); }
+  bool next(Triangle& t) {
+    const bool more = binary_ ? nextBinary(t) : nextAscii(t);
+    if (!more) file_.throwIfChanged();
+    return more;
+  }
   uint64_t skipped() const { return skipped_; }
   const std::vector<std::string>& warnings() const { return warnings_; }
   uint64_t triangleCountHint() const {
