@@ -87,11 +87,12 @@ rm -rf "$dir/out.svdag" "$dir/work"
 cp "$mesh" "$dir/mesh.ply"
 set +e
 SVODAG_CRASH_AT=tile-built:3 "$svodag" build "$dir/mesh.ply" --depth 10 --tile-depth 6 -o "$dir/out.svdag" --work "$dir/work" 2>/dev/null
-printf 'x' >>"$dir/mesh.ply"
+# One bit of the first vertex's x flipped: the mesh stays valid, its bytes differ.
+python3 -c 'import sys; f = open(sys.argv[1], "r+b"); d = f.read(); i = d.index(b"end_header\n") + 11; f.seek(i); f.write(bytes([d[i] ^ 1]))' "$dir/mesh.ply"
 "$svodag" build "$dir/mesh.ply" --depth 10 --tile-depth 6 -o "$dir/out.svdag" --work "$dir/work" 2>"$dir/err"; code=$?
 set -e
 [ $code -eq 2 ] || fail "a changed input: exited $code"
-grep -q 'inputs\[0\].bytes' "$dir/err" || { cat "$dir/err" >&2; fail "the refusal does not say the input's size changed"; }
+grep -q 'inputs\[0\].xxh3' "$dir/err" || { cat "$dir/err" >&2; fail "the refusal does not say the input's bytes changed"; }
 
 # Killed after the output is renamed into place, before the clean-up: the
 # same command again finds the journal's "done" and an output that matches
