@@ -24,7 +24,9 @@
 #include <unordered_set>
 #include <vector>
 
+#include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/svdag.h"
 #include "render/image_file.h"
 #include "render/render.h"
@@ -505,7 +507,13 @@ struct Server::State {
           std::filesystem::create_directories(dir);
           // The descriptor the catalogue opened for this request, validated
           // again as it is read: never the path, which may lead elsewhere by now.
+          crashPoint("preview-render");  // tests change the file here
           const SvdagFile file = SvdagFile::openDescriptor(dag.file->fd, dag.name);
+          // Changed in place since the catalogue validated it: its picture
+          // must not be cached under the checksum of the bytes it replaced.
+          if (hex64(file.contents().headerChecksum) != dag.checksum)
+            return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " changed while its preview was rendered; try again",
+                             {{"Retry-After", "1"}});
           const auto tracer = makeDagTracer(file.contents().dag);
           Scene scene;
           scene.width = width, scene.height = height;

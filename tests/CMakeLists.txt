@@ -46,6 +46,8 @@ add_test(NAME serve_files
 add_test(NAME serve_hostile_dags
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_hostile_dag_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>
           ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
+add_test(NAME serve_attack
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume
