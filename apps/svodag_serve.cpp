@@ -47,6 +47,7 @@ int main(int argc, char** argv) {
   app.add_option("--port", server.port, "port (default 8080; 0: any free port)");
   app.add_option("--token-file", tokenFile, "a file holding the bearer token that POST and DELETE need");
   app.add_option("--max-builds", runner.maxRunning, "builds at once, the rest queue (default 1)");
+  app.add_option("--max-queued", runner.maxQueued, "builds that may wait to run; past them a build is refused 503 (default 64)");
   app.add_option("--build-threads", runner.threadsPerBuild, "--threads of each build (default: one per core)");
   app.add_option("--build-memory", runner.memoryPerBuild, "--memory of each build (default: the build's own)");
   app.add_option("--build-time-limit", runner.timeLimitSeconds,

@@ -287,6 +287,9 @@ paths:
         '507':
           description: the upload could not be stored
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '503':
+          description: --max-queued builds wait already (Retry-After); refused before the body is read
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}

@@ -225,8 +225,14 @@ void JobRunner::start() {
   for (int i = 0; i < std::max(1, config_.maxRunning); ++i) workers_.emplace_back([this] { work(); });
 }
 
-std::string JobRunner::submit(const BuildRequest& request) {
+bool JobRunner::queueFull() {
   std::lock_guard lock(mutex_);
+  return queue_.size() >= size_t(std::max(0, config_.maxQueued));
+}
+
+std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
+  std::lock_guard lock(mutex_);
+  if (queue_.size() >= size_t(std::max(0, config_.maxQueued))) return std::nullopt;
   const std::string id = newId();
   Statement insert(db_, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
   insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();

@@ -54,6 +54,10 @@ struct RunnerConfig {
   std::string root;
   std::string svodagBinary;  // the `svodag` that builds
   int maxRunning = 1;        // builds at once; the rest queue
+  // Builds that may wait to run: each may hold an upload of up to
+  // --max-upload, so the queue is bounded like the uploads are.
+  int maxQueued = kDefaultMaxQueued;
+  static constexpr int kDefaultMaxQueued = 64;
   int threadsPerBuild = 0;   // --threads of each build (0: its default)
   std::string memoryPerBuild;  // --memory of each build ("" : its default)
   // Wall seconds one run of a build may take before it is killed and its job
@@ -74,7 +78,10 @@ class JobRunner {
   // Kills the running builds and joins the workers; their jobs stay
   // "running" and resume at the next start. Call it before the server goes.
   void stop();
-  std::string submit(const BuildRequest& request);  // the new job's id
+  // The new job's id; nullopt when maxQueued builds wait already.
+  std::optional<std::string> submit(const BuildRequest& request);
+  bool queueFull();  // as submit would find it now
+  int maxQueued() const { return config_.maxQueued; }
   std::optional<JobStatus> status(const std::string& id);
   // False when there is no such job; cancelling a finished job changes nothing.
   bool cancel(const std::string& id);

@@ -635,9 +635,20 @@ struct Server::State {
       build.inputName = "upload." + format;
       build.uploaded = true;
     }
-    const std::string id = jobs.submit(build);
+    const std::optional<std::string> submitted = jobs.submit(build);
+    if (!submitted) {
+      if (build.uploaded) std::filesystem::remove(build.inputPath);
+      return queueFull(c, req);
+    }
+    const std::string& id = *submitted;
     const std::string location = "/v1/builds/" + id;
     return sendJson(c, req, MHD_HTTP_ACCEPTED, Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}, {{"Location", location}});
+  }
+
+  MHD_Result queueFull(MHD_Connection* c, Request& req) {
+    return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                     "too many builds are waiting to run (--max-queued " + std::to_string(jobs.maxQueued()) + "); try again later",
+                     {{"Retry-After", "60"}});
   }
 
   // Called for each piece of a POST body; false: stop reading it.
@@ -789,6 +800,8 @@ struct Server::State {
         return self->sendError(c, *req, refusal->status, refusal->message, {{"Connection", "close"}});
       if (m == "POST" && (path == "/v1/builds" || path == "/v1/builds/")) {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
+        // Before the body: a refused build stores no upload.
+        if (self->jobs.queueFull()) return self->queueFull(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
         // A declared length over the limit is refused before a byte is read.

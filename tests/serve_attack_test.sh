@@ -50,4 +50,31 @@ expect 200 GET "${preview/ID/a}"
 cmp -s "$work/body" "$work/picture-b" && fail "the preview of a is the picture of b (cached under a's checksum)"
 stop_server
 
+# --- the queue of waiting builds is bounded --------------------------------
+# Builds stop at their first tile: one runs (held), one waits, the next is
+# refused before its body is stored, and a cancel makes room again.
+upload() { code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh"; }
+job_id() { sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"; }
+SVODAG_CRASH_AT=tile-built:1:stop start_server --root "$root" --max-builds 1 --max-queued 1 --build-threads 1
+[ "$(upload)" = 202 ] || fail "the first build was not accepted: $(cat "$work/body")"
+running=$(job_id)
+for _ in $(seq 300); do
+  held=$(pgrep -f -- "--work $root/.work/$running " || true)
+  [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && break
+  held=
+  sleep 0.1
+done
+[ -n "$held" ] || fail "the first build never stopped at its crash point"
+[ "$(upload)" = 202 ] || fail "the second build was not queued: $(cat "$work/body")"
+waiting=$(job_id)
+status=$(upload)
+[ "$status" = 503 ] || fail "a build past --max-queued: status $status, expected 503: $(cat "$work/body")"
+grep -q "max-queued" "$work/body" || fail "the 503 does not name the limit: $(cat "$work/body")"
+[ -n "$(header Retry-After)" ] || fail "the 503 has no Retry-After"
+uploads=$(ls -A "$root/.uploads" | wc -l)
+[ "$uploads" = 2 ] || fail "$uploads uploads stored, expected 2 (the refused one kept): $(ls -A "$root/.uploads")"
+expect 200 DELETE "/v1/builds/$waiting"
+[ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled: $(cat "$work/body")"
+stop_server
+
 echo "serve_attack_test: ok"
