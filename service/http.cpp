@@ -170,8 +170,18 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
   int hosts = 0;
   std::vector<std::string_view> lengths, codings;
   bool transferEncoding = false;
+  // Fields the server reads once (the first): a second one is ambiguous.
+  static constexpr std::string_view kSingle[] = {"Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"};
+  int singles[std::size(kSingle)] = {};
   for (const auto& [name, value] : headers) {
     if (!isToken(name)) return Refusal{400, "the header name " + shown(name) + " is not a token"};
+    // RFC 9110 §5.5: a proxy may end the line at a bare CR where
+    // libmicrohttpd does not, or cut the value at a NUL.
+    if (value.find_first_of(std::string_view("\r\n\0", 3)) != std::string::npos)
+      return Refusal{400, "the header " + shown(name) + " holds a CR, LF or NUL byte"};
+    for (size_t i = 0; i < std::size(kSingle); ++i)
+      if (equalsIgnoringCase(name, kSingle[i]) && ++singles[i] > 1)
+        return Refusal{400, "more than one " + std::string(kSingle[i]) + " header"};
     if (equalsIgnoringCase(name, "Host")) ++hosts;
     if (equalsIgnoringCase(name, "Content-Length")) {
       const auto values = listElements(value);

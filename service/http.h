@@ -44,7 +44,9 @@ struct Refusal {
 // Message framing and Host (RFC 9112 §3.2, §5.1, §6): field names are
 // tokens, one valid Content-Length, not both it and Transfer-Encoding, no
 // transfer coding but chunked (501), exactly one Host in HTTP/1.1 (and
-// later minors). nullopt: the request may be read.
+// later minors), no CR, LF or NUL in a field value, at most one of each
+// single field the server reads (Range, If-Range, If-Modified-Since,
+// Authorization, Content-Type, Origin). nullopt: the request may be read.
 std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view version);
 
 }  // namespace svodag::service::http

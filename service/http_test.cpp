@@ -152,5 +152,24 @@ TEST(HttpFraming, Host) {
   EXPECT_EQ(refused({}, "HTTP/1.2"), 400u);
 }
 
+TEST(HttpFraming, FieldValuesHoldNoCrLfOrNul) {
+  // "Host: x\rContent-Length: 5" is one field to libmicrohttpd and two to a
+  // proxy that ends lines at a bare CR: the body of one is a request to the other.
+  EXPECT_EQ(refused({{"Host", "x\rContent-Length: 5"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"X", "a\nb"}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"If-None-Match", std::string("\"a\"\0x", 6)}}), 400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"X", "a\tb \x01 \xff"}}), std::nullopt);
+}
+
+TEST(HttpFraming, OneOfEachSingleFieldTheServerReads) {
+  // The server reads the first; a cache in front may read the other.
+  for (const char* field : {"Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"}) {
+    EXPECT_EQ(refused({{"Host", "x"}, {field, "a"}, {field, "b"}}), 400u) << field;
+    EXPECT_EQ(refused({{"Host", "x"}, {field, "a"}}), std::nullopt) << field;
+  }
+  // A list field may come in several lines (RFC 9110 §5.3).
+  EXPECT_EQ(refused({{"Host", "x"}, {"If-None-Match", "\"a\""}, {"If-None-Match", "\"b\""}}), std::nullopt);
+}
+
 }  // namespace
 }  // namespace svodag::service::http

@@ -776,10 +776,11 @@ struct Server::State {
       return http::Refusal{MHD_HTTP_REQUEST_HEADER_FIELDS_TOO_LARGE,
                            "the request line and headers exceed " + std::to_string(config.maxRequestHeaderBytes) + " bytes"};
     http::HeaderList headers;
-    MHD_get_connection_values(
+    // With their sizes: a NUL inside a value must not cut it short here.
+    MHD_get_connection_values_n(
         c, MHD_HEADER_KIND,
-        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
-          static_cast<http::HeaderList*>(cls)->emplace_back(key, value ? value : "");
+        [](void* cls, MHD_ValueKind, const char* key, size_t keySize, const char* value, size_t valueSize) -> MHD_Result {
+          static_cast<http::HeaderList*>(cls)->emplace_back(std::string(key, keySize), value ? std::string(value, valueSize) : "");
           return MHD_YES;
         },
         &headers);

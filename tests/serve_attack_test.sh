@@ -4,6 +4,12 @@
 #   - a DAG changed in place while its preview is rendered (the server held
 #     at the crash point preview-render) never leaves a picture of the new
 #     bytes cached under the old file's checksum;
+#   - builds waiting to run are bounded by --max-queued: one more is refused
+#     503 before its upload is stored (uploads of waiting builds would
+#     otherwise fill the disk);
+#   - a bare CR in a header value, and a second Range, are refused 400 and
+#     the connection closed: "Host: x\rContent-Length: 5" is one field to
+#     libmicrohttpd and two to a proxy that ends lines at a bare CR.
 #   tests/serve_attack_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -75,6 +81,36 @@ uploads=$(ls -A "$root/.uploads" | wc -l)
 [ "$uploads" = 2 ] || fail "$uploads uploads stored, expected 2 (the refused one kept): $(ls -A "$root/.uploads")"
 expect 200 DELETE "/v1/builds/$waiting"
 [ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled: $(cat "$work/body")"
+stop_server
+
+# --- header values a proxy reads otherwise ----------------------------------
+cp "$work/six.svdag" "$root/a.svdag"
+start_server --root "$root"
+# raw REQUEST: the status lines of the answers, until the server closes
+raw() {
+  python3 - "$port" "$1" <<'PY'
+import socket, sys
+s = socket.create_connection(("127.0.0.1", int(sys.argv[1])))
+s.settimeout(5)
+s.sendall(sys.argv[2].encode("latin-1").decode("unicode_escape").encode("latin-1"))
+out, left_open = b"", ""
+while True:
+    try:
+        d = s.recv(65536)
+    except socket.timeout:
+        left_open = " (left open)"
+        break
+    if not d:
+        break
+    out += d
+print(" ".join(l.split(b" ")[1].decode() for l in out.split(b"\r\n") if l.startswith(b"HTTP/1.1 ")) + left_open)
+PY
+}
+for request in 'GET /v1/dags/a HTTP/1.1\r\nHost: x\rContent-Length: 5\r\n\r\nGET /healthz HTTP/1.1\r\nHost: x\r\n\r\n' \
+  'GET /v1/dags/a HTTP/1.1\r\nHost: x\r\nRange: bytes=0-0\r\nRange: bytes=1-1\r\n\r\nGET /healthz HTTP/1.1\r\nHost: x\r\n\r\n'; do
+  got=$(raw "$request")
+  [ "$got" = 400 ] || fail "request $request: answers $got, expected 400 and the connection closed"
+done
 stop_server
 
 echo "serve_attack_test: ok"
