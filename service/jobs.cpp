@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "service/paths.h"
 
@@ -324,11 +325,15 @@ void JobRunner::removeWork(const std::string& id) {
 }
 
 void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
+  // The end is recorded first: a server that dies before the files go
+  // leaves debris its successor removes, never a job that runs again
+  // without its upload or work.
+  setState(id, state, errorForClients(error, config_.root, request));
+  crashPoint("job-finish");  // tests kill the server here
   // Nothing resumes an ended job: its work directory and upload go.
   removeWork(id);
   std::error_code ignored;
   if (request.uploaded) std::filesystem::remove(request.inputPath, ignored);
-  setState(id, state, errorForClients(error, config_.root, request));
 }
 
 void JobRunner::run(const std::string& id) {

@@ -10,6 +10,9 @@
 #   - a bare CR in a header value, and a second Range, are refused 400 and
 #     the connection closed: "Host: x\rContent-Length: 5" is one field to
 #     libmicrohttpd and two to a proxy that ends lines at a bare CR.
+#   - a server killed while a failed job cleans up (crash point job-finish)
+#     keeps the job's end: after a restart it is failed with its own error,
+#     not run again without its upload, and its files are gone;
 #   tests/serve_attack_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -111,6 +114,26 @@ for request in 'GET /v1/dags/a HTTP/1.1\r\nHost: x\rContent-Length: 5\r\n\r\nGET
   got=$(raw "$request")
   [ "$got" = 400 ] || fail "request $request: answers $got, expected 400 and the connection closed"
 done
+stop_server
+
+# --- a job's end survives a server killed while it cleans up ---------------
+printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n' >"$work/broken.ply"
+SVODAG_CRASH_AT=job-finish:1 start_server --root "$root"
+status=$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$work/broken.ply")
+[ "$status" = 202 ] || fail "the broken upload was not accepted: $status $(cat "$work/body")"
+broken=$(job_id)
+wait "$pid" && fail "the server was not killed at job-finish"
+pid=
+start_server --root "$root"
+for _ in $(seq 300); do
+  expect 200 GET "/v1/builds/$broken"
+  grep -q '"state":"\(queued\|running\)"' "$work/body" || break
+  sleep 0.1
+done
+grep -q '"state":"failed"' "$work/body" || fail "the job after the restart: $(cat "$work/body"), expected failed"
+grep -q 'upload.ply' "$work/body" || fail "the job's error does not name its input: $(cat "$work/body")"
+grep -qi 'no such file\|cannot open' "$work/body" && fail "the job ran again without its upload: $(cat "$work/body")"
+[ -z "$(ls -A "$root/.uploads" "$root/.work" 2>/dev/null | grep -v ':$' | grep -v '^$')" ] || fail "debris after the restart: $(ls -AR "$root/.uploads" "$root/.work")"
 stop_server
 
 echo "serve_attack_test: ok"
