@@ -220,7 +220,7 @@ paths:
   /v1/dags/{id}/preview.png:
     parameters: [{$ref: '#/components/parameters/DagId'}]
     get:
-      summary: a picture of the DAG (primary rays, Lambert, framed to fit), cached per DAG checksum and parameters
+      summary: a picture of the DAG (primary rays traced no deeper than a pixel, Lambert, framed to fit), cached per DAG checksum and parameters
       description: |
         width × height is at most 4194304 pixels (2048²): more is 400. One
         picture is rendered at a time: a request for another one meanwhile

@@ -156,6 +156,7 @@ struct Server::State {
   std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
   std::atomic<uint64_t> bytesSent{0};
   std::mutex previewMutex;  // one preview rendered at a time
+  std::atomic<uint64_t> previewRays{0}, previewSteps{0};  // what the previews traced
   // Open connections, for the watchdog that closes those whose request
   // takes longer than the header or request timeout to arrive.
   std::mutex connectionsMutex;
@@ -519,7 +520,13 @@ struct Server::State {
           scene.width = width, scene.height = height;
           scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
           scene.threads = 1;
-          writeImage(render(*tracer, file.contents().transform, scene), path);
+          // No deeper than a pixel: the cost is the picture's, not the DAG's
+          // (a 1.7 KB DAG of depth 21 took 72 steps a ray to its voxels, 4 so).
+          scene.lodPixels = 1;
+          RenderStats stats;
+          writeImage(render(*tracer, file.contents().transform, scene, &stats), path);
+          previewRays += stats.rays();
+          previewSteps += stats.steps;
           prunePreviews(dir, path);
         } catch (const std::exception& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
@@ -691,6 +698,10 @@ struct Server::State {
     }
     out += "# HELP svodag_http_response_bytes_total Body bytes of the responses sent in full.\n# TYPE svodag_http_response_bytes_total counter\n";
     out += "svodag_http_response_bytes_total " + std::to_string(bytesSent.load()) + "\n";
+    out += "# HELP svodag_preview_rays_total Rays the rendered previews traced.\n# TYPE svodag_preview_rays_total counter\n";
+    out += "svodag_preview_rays_total " + std::to_string(previewRays.load()) + "\n";
+    out += "# HELP svodag_preview_steps_total Traversal steps of those rays (their cost).\n# TYPE svodag_preview_steps_total counter\n";
+    out += "svodag_preview_steps_total " + std::to_string(previewSteps.load()) + "\n";
     out += "# HELP svodag_builds Builds by state.\n# TYPE svodag_builds gauge\n";
     for (const auto& [state, count] : jobs.countsByState()) out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
     const JobRunner::Durations d = jobs.durations();

@@ -46,8 +46,12 @@ add_test(NAME serve_files
 add_test(NAME serve_hostile_dags
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_hostile_dag_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>
           ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
+# A tiny valid DAG with voxels everywhere, for serve_attack.
+add_executable(make_lattice_dag support/make_lattice_dag.cpp)
+target_link_libraries(make_lattice_dag PRIVATE svodag::formats)
 add_test(NAME serve_attack
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply
+          $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume

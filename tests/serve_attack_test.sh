@@ -13,11 +13,15 @@
 #   - a server killed while a failed job cleans up (crash point job-finish)
 #     keeps the job's end: after a restart it is failed with its own error,
 #     not run again without its upload, and its files are gone;
-#   tests/serve_attack_test.sh SVODAG SVODAG_SERVE MESH
+#   - a preview costs what its picture needs, not what the DAG holds: a
+#     depth-21 DAG of 2^57 scattered voxels (1.7 KB) is traced no deeper
+#     than a pixel (its rays take a few steps each, not 90);
+#   tests/serve_attack_test.sh SVODAG SVODAG_SERVE MESH MAKE_LATTICE_DAG
 set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
+make_lattice=$4
 name=serve_attack_test
 source "$(dirname "$0")/serve_lib.sh"
 
@@ -64,11 +68,13 @@ stop_server
 # refused before its body is stored, and a cancel makes room again.
 upload() { code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh"; }
 job_id() { sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"; }
-SVODAG_CRASH_AT=tile-built:1:stop start_server --root "$root" --max-builds 1 --max-queued 1 --build-threads 1
+# A root of its own: the servers after this one resume none of its builds.
+mkdir -p "$work/queue"
+SVODAG_CRASH_AT=tile-built:1:stop start_server --root "$work/queue" --max-builds 1 --max-queued 1 --build-threads 1
 [ "$(upload)" = 202 ] || fail "the first build was not accepted: $(cat "$work/body")"
 running=$(job_id)
 for _ in $(seq 300); do
-  held=$(pgrep -f -- "--work $root/.work/$running " || true)
+  held=$(pgrep -f -- "--work $work/queue/.work/$running " || true)
   [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && break
   held=
   sleep 0.1
@@ -80,8 +86,8 @@ status=$(upload)
 [ "$status" = 503 ] || fail "a build past --max-queued: status $status, expected 503: $(cat "$work/body")"
 grep -q "max-queued" "$work/body" || fail "the 503 does not name the limit: $(cat "$work/body")"
 [ -n "$(header Retry-After)" ] || fail "the 503 has no Retry-After"
-uploads=$(ls -A "$root/.uploads" | wc -l)
-[ "$uploads" = 2 ] || fail "$uploads uploads stored, expected 2 (the refused one kept): $(ls -A "$root/.uploads")"
+uploads=$(ls -A "$work/queue/.uploads" | wc -l)
+[ "$uploads" = 2 ] || fail "$uploads uploads stored, expected 2 (the refused one kept): $(ls -A "$work/queue/.uploads")"
 expect 200 DELETE "/v1/builds/$waiting"
 [ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled: $(cat "$work/body")"
 stop_server
@@ -118,13 +124,15 @@ stop_server
 
 # --- a job's end survives a server killed while it cleans up ---------------
 printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n' >"$work/broken.ply"
-SVODAG_CRASH_AT=job-finish:1 start_server --root "$root"
+# A root of its own: no job of the sections above may end first.
+mkdir -p "$work/jobs"
+SVODAG_CRASH_AT=job-finish:1 start_server --root "$work/jobs"
 status=$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$work/broken.ply")
 [ "$status" = 202 ] || fail "the broken upload was not accepted: $status $(cat "$work/body")"
 broken=$(job_id)
 wait "$pid" && fail "the server was not killed at job-finish"
 pid=
-start_server --root "$root"
+start_server --root "$work/jobs"
 for _ in $(seq 300); do
   expect 200 GET "/v1/builds/$broken"
   grep -q '"state":"\(queued\|running\)"' "$work/body" || break
@@ -133,7 +141,22 @@ done
 grep -q '"state":"failed"' "$work/body" || fail "the job after the restart: $(cat "$work/body"), expected failed"
 grep -q 'upload.ply' "$work/body" || fail "the job's error does not name its input: $(cat "$work/body")"
 grep -qi 'no such file\|cannot open' "$work/body" && fail "the job ran again without its upload: $(cat "$work/body")"
-[ -z "$(ls -A "$root/.uploads" "$root/.work" 2>/dev/null | grep -v ':$' | grep -v '^$')" ] || fail "debris after the restart: $(ls -AR "$root/.uploads" "$root/.work")"
+[ -z "$(ls -A "$work/jobs/.uploads" "$work/jobs/.work" 2>/dev/null | grep -v ':$' | grep -v '^$')" ] || fail "debris after the restart: $(ls -AR "$work/jobs/.uploads" "$work/jobs/.work")"
+stop_server
+
+# --- a preview's cost is the picture's --------------------------------------
+# dust.svdag (1.7 KB): depth 21, every interior node has all 8 children (the
+# same node), the leaf one voxel: 2^57 voxels, 1 in 64, everywhere.
+"$make_lattice" "$work/dust.svdag" 21 1
+cp "$work/dust.svdag" "$root/dust.svdag"
+start_server --root "$root"
+expect 200 GET "/v1/dags/dust/preview.png?width=64&height=64"
+expect 200 GET /metrics
+rays=$(sed -n 's/^svodag_preview_rays_total \([0-9]*\)$/\1/p' "$work/body")
+steps=$(sed -n 's/^svodag_preview_steps_total \([0-9]*\)$/\1/p' "$work/body")
+[ "$rays" = 4096 ] || fail "a 64x64 preview traced ${rays:-no} rays, expected 4096"
+# Traced to the voxels, each ray takes 90 steps; no deeper than a pixel, 4.
+[ "$steps" -le $((rays * 8)) ] || fail "a 64x64 preview of dust.svdag took $steps steps for $rays rays (more than 8 a ray)"
 stop_server
 
 echo "serve_attack_test: ok"

@@ -15,6 +15,9 @@ fail() {
   exit 1
 }
 start_server() { # start_server FLAGS...: sets $pid, $port, $base once it listens
+  # Emptied first: the background shell may not have opened it yet when it
+  # is read, and the last server's port must not be taken for this one's.
+  : >"$work/serve.out"
   "$serve" --port 0 "$@" >"$work/serve.out" 2>"$work/serve.err" &
   pid=$!
   port=
@@ -35,7 +38,7 @@ code() { # code METHOD PATH [curl args...]: the status; body in $work/body, head
   local method=$1 path=$2
   shift 2
   rm -f "$work/body" "$work/headers"
-  curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path"
+  curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path" || true  # 000: no answer
 }
 header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
 expect() { # expect STATUS METHOD PATH [curl args...]
