@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <fcntl.h>
 #include <microhttpd.h>
+#include <strings.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -350,9 +351,18 @@ struct Server::State {
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
     // RFC 9110 §13.2.2: If-None-Match, else If-Modified-Since; then If-Range.
-    const char* noneMatch = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match");
+    // If-None-Match is a list: all its lines, as one (libmicrohttpd's lookup gives the first).
+    std::optional<std::string> noneMatch;
+    MHD_get_connection_values(
+        c, MHD_HEADER_KIND,
+        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
+          auto* list = static_cast<std::optional<std::string>*>(cls);
+          if (strcasecmp(key, "If-None-Match") == 0) *list = (*list ? **list + ", " : std::string()) + (value ? value : "");
+          return MHD_YES;
+        },
+        &noneMatch);
     const char* modifiedSince = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Modified-Since");
-    if (noneMatch ? http::noneMatchHits(noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
+    if (noneMatch ? http::noneMatchHits(*noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       headers(r);
       return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);

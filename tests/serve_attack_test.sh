@@ -9,7 +9,8 @@
 #     otherwise fill the disk);
 #   - a bare CR in a header value, and a second Range, are refused 400 and
 #     the connection closed: "Host: x\rContent-Length: 5" is one field to
-#     libmicrohttpd and two to a proxy that ends lines at a bare CR.
+#     libmicrohttpd and two to a proxy that ends lines at a bare CR; an
+#     If-None-Match over several lines is one list;
 #   - a server killed while a failed job cleans up (crash point job-finish)
 #     keeps the job's end: after a restart it is failed with its own error,
 #     not run again without its upload, and its files are gone;
@@ -120,6 +121,11 @@ for request in 'GET /v1/dags/a HTTP/1.1\r\nHost: x\rContent-Length: 5\r\n\r\nGET
   got=$(raw "$request")
   [ "$got" = 400 ] || fail "request $request: answers $got, expected 400 and the connection closed"
 done
+# If-None-Match is a list: its lines are one list (RFC 9110 §5.3), the
+# matching tag may be in the second.
+etag=$(sed -n 's/.*"checksum":"\([0-9a-f]*\)".*/\1/p' <(curl -s "$base/v1/dags/a/meta"))
+got=$(raw 'GET /v1/dags/a HTTP/1.1\r\nHost: x\r\nIf-None-Match: "other"\r\nIf-None-Match: "'"$etag"'"\r\nConnection: close\r\n\r\n')
+[ "$got" = 304 ] || fail "If-None-Match over two lines, the second matching: $got, expected 304"
 stop_server
 
 # --- a job's end survives a server killed while it cleans up ---------------
