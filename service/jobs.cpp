@@ -226,9 +226,9 @@ void JobRunner::start() {
   for (int i = 0; i < std::max(1, config_.maxRunning); ++i) workers_.emplace_back([this] { work(); });
 }
 
-bool JobRunner::queueFull() {
+size_t JobRunner::queued() {
   std::lock_guard lock(mutex_);
-  return queue_.size() >= size_t(std::max(0, config_.maxQueued));
+  return queue_.size();
 }
 
 std::optional<std::string> JobRunner::submit(const BuildRequest& request) {

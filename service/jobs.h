@@ -80,7 +80,7 @@ class JobRunner {
   void stop();
   // The new job's id; nullopt when maxQueued builds wait already.
   std::optional<std::string> submit(const BuildRequest& request);
-  bool queueFull();  // as submit would find it now
+  size_t queued();  // builds waiting to run
   int maxQueued() const { return config_.maxQueued; }
   std::optional<JobStatus> status(const std::string& id);
   // False when there is no such job; cancelling a finished job changes nothing.

@@ -68,8 +68,10 @@ struct Request {
   bool writeFailed = false;
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
+  std::atomic<int>* arriving = nullptr;  // the server's count of uploads arriving, while this is one
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
+    if (arriving) --*arriving;
   }
 };
 
@@ -157,6 +159,7 @@ struct Server::State {
   std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
   std::atomic<uint64_t> bytesSent{0};
   std::mutex previewMutex;  // one preview rendered at a time
+  std::atomic<int> uploadsArriving{0};  // each may become a waiting build
   std::atomic<uint64_t> previewRays{0}, previewSteps{0};  // what the previews traced
   // Open connections, for the watchdog that closes those whose request
   // takes longer than the header or request timeout to arrive.
@@ -822,8 +825,10 @@ struct Server::State {
         return self->sendError(c, *req, refusal->status, refusal->message, {{"Connection", "close"}});
       if (m == "POST" && (path == "/v1/builds" || path == "/v1/builds/")) {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
-        // Before the body: a refused build stores no upload.
-        if (self->jobs.queueFull()) return self->queueFull(c, *req);
+        // Before the body: a refused build stores no upload. Uploads still
+        // arriving count too, or as many as there are connections would.
+        if (self->jobs.queued() + size_t(self->uploadsArriving.load()) >= size_t(std::max(0, self->jobs.maxQueued())))
+          return self->queueFull(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
         // A declared length over the limit is refused before a byte is read.
@@ -840,6 +845,8 @@ struct Server::State {
           const int fd = ::mkostemp(path.data(), O_CLOEXEC);  // not inherited by the builds
           if (fd < 0) return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
           req->uploadFd = fd;
+          ++self->uploadsArriving;
+          req->arriving = &self->uploadsArriving;
           req->uploadPath = path;
         }
       }

@@ -90,7 +90,24 @@ grep -q "max-queued" "$work/body" || fail "the 503 does not name the limit: $(ca
 uploads=$(ls -A "$work/queue/.uploads" | wc -l)
 [ "$uploads" = 2 ] || fail "$uploads uploads stored, expected 2 (the refused one kept): $(ls -A "$work/queue/.uploads")"
 expect 200 DELETE "/v1/builds/$waiting"
-[ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled: $(cat "$work/body")"
+# An upload still arriving holds the place it will take: a client with
+# many connections cannot store more uploads than the queue holds.
+python3 - "$port" <<'PY' &
+import socket, sys
+s = socket.create_connection(("127.0.0.1", int(sys.argv[1])))
+s.sendall(b"POST /v1/builds?format=ply&depth=6 HTTP/1.1\r\nHost: x\r\nContent-Length: 100000\r\n\r\nply\n")
+s.recv(1)  # held open until killed
+PY
+holder=$!
+count_uploads() { ls -A "$work/queue/.uploads" | wc -l; }
+for _ in $(seq 300); do [ "$(count_uploads)" = 2 ] && break; sleep 0.1; done
+[ "$(count_uploads)" = 2 ] || fail "the arriving upload was never stored: $(ls -A "$work/queue/.uploads")"
+status=$(upload)
+[ "$status" = 503 ] || fail "a build while one upload arrives and --max-queued is 1: status $status, expected 503"
+kill "$holder"
+wait "$holder" || true
+for _ in $(seq 300); do [ "$(count_uploads)" = 1 ] && break; sleep 0.1; done
+[ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled and an upload abandoned: $(cat "$work/body")"
 stop_server
 
 # --- header values a proxy reads otherwise ----------------------------------
