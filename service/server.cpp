@@ -859,6 +859,10 @@ struct Server::State {
     if (*uploadSize > 0) {
       self->receive(c, *req, uploadData, *uploadSize);
       *uploadSize = 0;
+      // Past the limit (a chunked body declares none): 413 now, not after
+      // reading the rest; where libmicrohttpd cannot answer mid-body, its
+      // MHD_NO closes the connection.
+      if (req->tooLarge) return self->startBuild(c, *req);
       return MHD_YES;
     }
     if (req->uploadFd >= 0) {

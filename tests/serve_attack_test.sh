@@ -10,7 +10,8 @@
 #   - a bare CR in a header value, and a second Range, are refused 400 and
 #     the connection closed: "Host: x\rContent-Length: 5" is one field to
 #     libmicrohttpd and two to a proxy that ends lines at a bare CR; an
-#     If-None-Match over several lines is one list;
+#     If-None-Match over several lines is one list; a chunked upload is
+#     not read on past --max-upload;
 #   - a server killed while a failed job cleans up (crash point job-finish)
 #     keeps the job's end: after a restart it is failed with its own error,
 #     not run again without its upload, and its files are gone;
@@ -112,7 +113,7 @@ stop_server
 
 # --- header values a proxy reads otherwise ----------------------------------
 cp "$work/six.svdag" "$root/a.svdag"
-start_server --root "$root"
+start_server --root "$root" --max-upload 64K
 # raw REQUEST: the status lines of the answers, until the server closes
 raw() {
   python3 - "$port" "$1" <<'PY'
@@ -143,6 +144,22 @@ done
 etag=$(sed -n 's/.*"checksum":"\([0-9a-f]*\)".*/\1/p' <(curl -s "$base/v1/dags/a/meta"))
 got=$(raw 'GET /v1/dags/a HTTP/1.1\r\nHost: x\r\nIf-None-Match: "other"\r\nIf-None-Match: "'"$etag"'"\r\nConnection: close\r\n\r\n')
 [ "$got" = 304 ] || fail "If-None-Match over two lines, the second matching: $got, expected 304"
+# A chunked upload declares no length: past --max-upload the server stops
+# reading it (it answers 413 or closes), it does not read on to the end.
+python3 - "$port" <<'PY' || fail "the server read a chunked upload on far past --max-upload"
+import socket, sys
+s = socket.create_connection(("127.0.0.1", int(sys.argv[1])))
+s.settimeout(10)
+chunk = b"10000\r\n" + b"a" * 0x10000 + b"\r\n"
+try:
+    s.sendall(b"POST /v1/builds?format=ply HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n")
+    for _ in range(1024):  # 64 MiB, 1024 times the limit
+        s.sendall(chunk)
+except (BrokenPipeError, ConnectionResetError):
+    sys.exit(0)
+sys.exit(0 if s.recv(65536).startswith(b"HTTP/1.1 413") else 1)
+PY
+[ -z "$(ls -A "$root/.uploads")" ] || fail "the refused chunked upload was kept: $(ls -A "$root/.uploads")"
 stop_server
 
 # --- a job's end survives a server killed while it cleans up ---------------
