@@ -220,7 +220,7 @@ paths:
   /v1/dags/{id}/preview.png:
     parameters: [{$ref: '#/components/parameters/DagId'}]
     get:
-      summary: a picture of the DAG (primary rays, Lambert, framed to fit), cached per DAG checksum and parameters
+      summary: a picture of the DAG (primary rays traced no deeper than a pixel, Lambert, framed to fit), cached per DAG checksum and parameters
       description: |
         width × height is at most 4194304 pixels (2048²): more is 400. One
         picture is rendered at a time: a request for another one meanwhile
@@ -286,6 +286,9 @@ paths:
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '507':
           description: the upload could not be stored
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
+        '503':
+          description: --max-queued builds wait already (Retry-After); refused before the body is read
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "service/paths.h"
 
@@ -225,8 +226,14 @@ void JobRunner::start() {
   for (int i = 0; i < std::max(1, config_.maxRunning); ++i) workers_.emplace_back([this] { work(); });
 }
 
-std::string JobRunner::submit(const BuildRequest& request) {
+size_t JobRunner::queued() {
   std::lock_guard lock(mutex_);
+  return queue_.size();
+}
+
+std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
+  std::lock_guard lock(mutex_);
+  if (queue_.size() >= size_t(std::max(0, config_.maxQueued))) return std::nullopt;
   const std::string id = newId();
   Statement insert(db_, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
   insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();
@@ -318,11 +325,15 @@ void JobRunner::removeWork(const std::string& id) {
 }
 
 void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
+  // The end is recorded first: a server that dies before the files go
+  // leaves debris its successor removes, never a job that runs again
+  // without its upload or work.
+  setState(id, state, errorForClients(error, config_.root, request));
+  crashPoint("job-finish");  // tests kill the server here
   // Nothing resumes an ended job: its work directory and upload go.
   removeWork(id);
   std::error_code ignored;
   if (request.uploaded) std::filesystem::remove(request.inputPath, ignored);
-  setState(id, state, errorForClients(error, config_.root, request));
 }
 
 void JobRunner::run(const std::string& id) {

@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <fcntl.h>
 #include <microhttpd.h>
+#include <strings.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -24,7 +25,9 @@
 #include <unordered_set>
 #include <vector>
 
+#include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/svdag.h"
 #include "render/image_file.h"
 #include "render/render.h"
@@ -65,8 +68,10 @@ struct Request {
   bool writeFailed = false;
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
+  std::atomic<int>* arriving = nullptr;  // the server's count of uploads arriving, while this is one
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
+    if (arriving) --*arriving;
   }
 };
 
@@ -154,6 +159,8 @@ struct Server::State {
   std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
   std::atomic<uint64_t> bytesSent{0};
   std::mutex previewMutex;  // one preview rendered at a time
+  std::atomic<int> uploadsArriving{0};  // each may become a waiting build
+  std::atomic<uint64_t> previewRays{0}, previewSteps{0};  // what the previews traced
   // Open connections, for the watchdog that closes those whose request
   // takes longer than the header or request timeout to arrive.
   std::mutex connectionsMutex;
@@ -347,9 +354,18 @@ struct Server::State {
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
     // RFC 9110 §13.2.2: If-None-Match, else If-Modified-Since; then If-Range.
-    const char* noneMatch = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-None-Match");
+    // If-None-Match is a list: all its lines, as one (libmicrohttpd's lookup gives the first).
+    std::optional<std::string> noneMatch;
+    MHD_get_connection_values(
+        c, MHD_HEADER_KIND,
+        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
+          auto* list = static_cast<std::optional<std::string>*>(cls);
+          if (strcasecmp(key, "If-None-Match") == 0) *list = (*list ? **list + ", " : std::string()) + (value ? value : "");
+          return MHD_YES;
+        },
+        &noneMatch);
     const char* modifiedSince = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Modified-Since");
-    if (noneMatch ? http::noneMatchHits(noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
+    if (noneMatch ? http::noneMatchHits(*noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       headers(r);
       return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);
@@ -505,15 +521,27 @@ struct Server::State {
           std::filesystem::create_directories(dir);
           // The descriptor the catalogue opened for this request, validated
           // again as it is read: never the path, which may lead elsewhere by now.
+          crashPoint("preview-render");  // tests change the file here
           const SvdagFile file = SvdagFile::openDescriptor(dag.file->fd, dag.name);
+          // Changed in place since the catalogue validated it: its picture
+          // must not be cached under the checksum of the bytes it replaced.
+          if (hex64(file.contents().headerChecksum) != dag.checksum)
+            return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " changed while its preview was rendered; try again",
+                             {{"Retry-After", "1"}});
           const auto tracer = makeDagTracer(file.contents().dag);
           Scene scene;
           scene.width = width, scene.height = height;
           scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
           scene.threads = 1;
-          const Image image = render(*tracer, file.contents().transform, scene);
+          // No deeper than a pixel: the cost is the picture's, not the DAG's
+          // (a 1.7 KB DAG of depth 21 took 72 steps a ray to its voxels, 4 so).
+          scene.lodPixels = 1;
+          RenderStats stats;
+          const Image image = render(*tracer, file.contents().transform, scene, &stats);
           file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
           writeImage(image, path);
+          previewRays += stats.rays();
+          previewSteps += stats.steps;
           prunePreviews(dir, path);
         } catch (const std::exception& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
@@ -629,9 +657,20 @@ struct Server::State {
       build.inputName = "upload." + format;
       build.uploaded = true;
     }
-    const std::string id = jobs.submit(build);
+    const std::optional<std::string> submitted = jobs.submit(build);
+    if (!submitted) {
+      if (build.uploaded) std::filesystem::remove(build.inputPath);
+      return queueFull(c, req);
+    }
+    const std::string& id = *submitted;
     const std::string location = "/v1/builds/" + id;
     return sendJson(c, req, MHD_HTTP_ACCEPTED, Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}, {{"Location", location}});
+  }
+
+  MHD_Result queueFull(MHD_Connection* c, Request& req) {
+    return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                     "too many builds are waiting to run (--max-queued " + std::to_string(jobs.maxQueued()) + "); try again later",
+                     {{"Retry-After", "60"}});
   }
 
   // Called for each piece of a POST body; false: stop reading it.
@@ -674,6 +713,10 @@ struct Server::State {
     }
     out += "# HELP svodag_http_response_bytes_total Body bytes of the responses sent in full.\n# TYPE svodag_http_response_bytes_total counter\n";
     out += "svodag_http_response_bytes_total " + std::to_string(bytesSent.load()) + "\n";
+    out += "# HELP svodag_preview_rays_total Rays the rendered previews traced.\n# TYPE svodag_preview_rays_total counter\n";
+    out += "svodag_preview_rays_total " + std::to_string(previewRays.load()) + "\n";
+    out += "# HELP svodag_preview_steps_total Traversal steps of those rays (their cost).\n# TYPE svodag_preview_steps_total counter\n";
+    out += "svodag_preview_steps_total " + std::to_string(previewSteps.load()) + "\n";
     out += "# HELP svodag_builds Builds by state.\n# TYPE svodag_builds gauge\n";
     for (const auto& [state, count] : jobs.countsByState()) out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
     const JobRunner::Durations d = jobs.durations();
@@ -759,10 +802,11 @@ struct Server::State {
       return http::Refusal{MHD_HTTP_REQUEST_HEADER_FIELDS_TOO_LARGE,
                            "the request line and headers exceed " + std::to_string(config.maxRequestHeaderBytes) + " bytes"};
     http::HeaderList headers;
-    MHD_get_connection_values(
+    // With their sizes: a NUL inside a value must not cut it short here.
+    MHD_get_connection_values_n(
         c, MHD_HEADER_KIND,
-        [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
-          static_cast<http::HeaderList*>(cls)->emplace_back(key, value ? value : "");
+        [](void* cls, MHD_ValueKind, const char* key, size_t keySize, const char* value, size_t valueSize) -> MHD_Result {
+          static_cast<http::HeaderList*>(cls)->emplace_back(std::string(key, keySize), value ? std::string(value, valueSize) : "");
           return MHD_YES;
         },
         &headers);
@@ -783,6 +827,10 @@ struct Server::State {
         return self->sendError(c, *req, refusal->status, refusal->message, {{"Connection", "close"}});
       if (m == "POST" && (path == "/v1/builds" || path == "/v1/builds/")) {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
+        // Before the body: a refused build stores no upload. Uploads still
+        // arriving count too, or as many as there are connections would.
+        if (self->jobs.queued() + size_t(self->uploadsArriving.load()) >= size_t(std::max(0, self->jobs.maxQueued())))
+          return self->queueFull(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
         // A declared length over the limit is refused before a byte is read.
@@ -799,6 +847,8 @@ struct Server::State {
           const int fd = ::mkostemp(path.data(), O_CLOEXEC);  // not inherited by the builds
           if (fd < 0) return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
           req->uploadFd = fd;
+          ++self->uploadsArriving;
+          req->arriving = &self->uploadsArriving;
           req->uploadPath = path;
         }
       }
@@ -811,6 +861,10 @@ struct Server::State {
     if (*uploadSize > 0) {
       self->receive(c, *req, uploadData, *uploadSize);
       *uploadSize = 0;
+      // Past the limit (a chunked body declares none): 413 now, not after
+      // reading the rest; where libmicrohttpd cannot answer mid-body, its
+      // MHD_NO closes the connection.
+      if (req->tooLarge) return self->startBuild(c, *req);
       return MHD_YES;
     }
     if (req->uploadFd >= 0) {
