@@ -365,6 +365,51 @@ void cellsOfPolygon(const Polygon& poly, int axis, double margin, int64_t& first
   last = std::min(last, int64_t(std::floor(std::clamp(hi + margin, -2.0, kBeyondAnyGrid))));
 }
 
+// The one bound on the cells a triangle may touch, for every mode: the
+// triangle clipped to a row's slab pa <= x_a <= pa + 1 bounds the row's
+// columns along b, and that piece clipped to a column's slab bounds its cells
+// along c. Work then follows the triangle, not its bounding box (a sliver
+// along the grid's diagonal has n^2 columns in its box, about n voxels).
+class Footprint {
+ public:
+  // `extraMargin` (voxels) widens every slab and bound beyond the rounding.
+  Footprint(const Vec3 v[3], const CellRange& range, double extraMargin) {
+    double far = 1;
+    whole_.size = 3;
+    for (int k = 0; k < 3; ++k) {
+      whole_.p[k] = v[k];
+      for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
+      far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
+    }
+    margin_ = 1e-9 * far + extraMargin;  // far above the clipping's rounding (about 1e-15 of `far`)
+    usable_ = far < 0x1p60;  // beyond 2^60 voxels the clipping's differences could overflow: no narrowing
+  }
+
+  // Narrows [first, last] to the columns along b of row pa that the
+  // triangle may touch; false when it misses the row.
+  bool row(int a, int64_t pa, int b, int64_t& first, int64_t& last) {
+    if (!usable_) return true;
+    row_ = clipToSlab(whole_, a, double(pa) - margin_, double(pa + 1) + margin_);
+    if (row_.size == 0) return false;
+    cellsOfPolygon(row_, b, margin_, first, last);
+    return first <= last;
+  }
+
+  // Narrows [first, last] to the cells along c of column pb of the last row.
+  bool column(int b, int64_t pb, int c, int64_t& first, int64_t& last) const {
+    if (!usable_) return true;
+    const Polygon piece = clipToSlab(row_, b, double(pb) - margin_, double(pb + 1) + margin_);
+    if (piece.size == 0) return false;
+    cellsOfPolygon(piece, c, margin_, first, last);
+    return first <= last;
+  }
+
+ private:
+  Polygon whole_, row_;
+  double margin_;
+  bool usable_;
+};
+
 }  // namespace
 
 Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
@@ -510,24 +555,15 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // column's square against the projected triangle decides them all, exactly.
   const bool onAxisPlane = !exactOnly && sign[a] == 0 && sign[b] == 0;  // `exact` stays CGAL's on every pair
   // A sliver's computed normal is noise, and the plane bounds its columns'
-  // cells by a wide window: the triangle clipped to the row and then to the
-  // column bounds them instead by what the triangle reaches there (and the
-  // row's columns when the projection onto (a, b) has no exact area).
-  Polygon whole;
-  whole.size = 3;
-  double far = 1;
-  for (int k = 0; k < 3; ++k) {
-    whole.p[k] = v[k];
-    for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
-    far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
-  }
-  const double clipMargin = 1e-9 * far;  // far above the clipping's rounding (about 1e-15 of `far`)
-  // (Coordinates beyond 2^60 voxels could overflow the clipping's differences: they keep the plane's window.)
-  const bool clipToColumns = !exactOnly && !onAxisPlane && (widen > 1 || tests.columnAlways) && far < 0x1p60;
+  // cells by a wide window: the footprint bounds them instead by what the
+  // triangle reaches there (and the row's columns when the projection onto
+  // (a, b) has no exact area). `exact` visits every cell the plane's window
+  // and the footprint, a voxel wider there than anywhere else, leave.
+  Footprint footprint(v, range, exactOnly ? 0.5 : 0.0);
+  const bool clipToColumns = exactOnly || (!onAxisPlane && (widen > 1 || tests.columnAlways));
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
-  Polygon row;
   uint64_t candidates = 0;  // counted here, added to stats_ once: a member would be stored every column
   for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
     // The columns of this row that the projection onto (a, b) may touch. A
@@ -569,11 +605,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
           insideFirst = 1, insideLast = 0;
       }
     }
-    if (clipToColumns) {
-      row = clipToSlab(whole, a, double(pa) - clipMargin, double(pa + 1) + clipMargin);
-      if (row.size == 0) continue;
-      cellsOfPolygon(row, b, clipMargin, pbFirst, pbLast);
-    }
+    if (clipToColumns && !footprint.row(a, pa, b, pbFirst, pbLast)) continue;
     const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
     for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const bool inside = pb >= insideFirst && pb <= insideLast;
@@ -591,12 +623,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       const double lo = t + lowCorner, hi = t + highCorner;
       int64_t first = std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
       int64_t last = std::min<int64_t>(loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
-      if (clipToColumns && first <= last) {
-        const Polygon piece = clipToSlab(row, b, double(pb) - clipMargin, double(pb + 1) + clipMargin);
-        if (piece.size == 0) continue;
-        cellsOfPolygon(piece, c, clipMargin, first, last);
-      }
-      if (first > last) continue;
+      if (first > last || (clipToColumns && !footprint.column(b, pb, c, first, last))) continue;
       cell[a] = pa;
       cell[b] = pb;
       candidates += uint64_t(last - first + 1);
@@ -629,7 +656,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
 }
 
 void Voxelizer::thin(const Vec3 v[3]) {
-  const CellRange range = intersect(touchedCells(v, gridSize_), window_);
+  const CellRange touched = touchedCells(v, gridSize_);
+  const CellRange range = intersect(touched, window_);
   if (range.empty()) return;
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
   const int c = dominantAxis(n);
@@ -649,9 +677,14 @@ void Voxelizer::thin(const Vec3 v[3]) {
   }
   const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
   const double planeOffset = dot(n, v[0]);
+  // A column's diamond lies in its square: the footprint's columns hold every one the test can pass.
+  Footprint footprint(v, touched, 0.0);
   int64_t cell[3];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
-    for (int64_t pb = range.lo[b]; pb <= range.hi[b]; ++pb) {
+    int64_t pbFirst = range.lo[b], pbLast = range.hi[b];
+    if (!footprint.row(a, pa, b, pbFirst, pbLast)) continue;
+    stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
+    for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
       if (ca + cb + 0.5 < uLo || ca + cb - 0.5 > uHi || ca - cb + 0.5 < wLo || ca - cb - 0.5 > wHi) continue;
       if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
@@ -659,7 +692,6 @@ void Voxelizer::thin(const Vec3 v[3]) {
       const int64_t pc = cellOfHeight(t, n[c] > 0 ? 1 : -1, gridSize_);
       if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
       cell[a] = pa, cell[b] = pb, cell[c] = pc;
-      ++stats_.candidatePairs;
       bricks_.set(cell[0], cell[1], cell[2]);
     }
   }
@@ -668,6 +700,8 @@ void Voxelizer::thin(const Vec3 v[3]) {
 void Voxelizer::sample(const Vec3 v[3]) {
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
   const double planeOffset = dot(n, v[0]);
+  // A ray through a column's centre meets the triangle only inside the footprint's columns.
+  Footprint footprint(v, touchedCells(v, gridSize_), 0.0);
   int64_t cell[3];
   for (int c = 0; c < 3; ++c) {
     if (n[c] == 0) continue;  // the rays along c run parallel to the triangle
@@ -684,17 +718,20 @@ void Voxelizer::sample(const Vec3 v[3]) {
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
     const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
     const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
-    for (int64_t pa = first(a); pa <= last(a); ++pa)
-      for (int64_t pb = first(b); pb <= last(b); ++pb) {
+    for (int64_t pa = first(a); pa <= last(a); ++pa) {
+      int64_t pbFirst = first(b), pbLast = last(b);
+      if (!footprint.row(a, pa, b, pbFirst, pbLast)) continue;
+      stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
+      for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
         const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
         if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
         const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
         const int64_t pc = cellOfHeight(std::isfinite(t) ? std::clamp(t, cLo, cHi) : 0.5 * (cLo + cHi), n[c] > 0 ? 1 : -1, gridSize_);
         if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
         cell[a] = pa, cell[b] = pb, cell[c] = pc;
-        ++stats_.candidatePairs;
         bricks_.set(cell[0], cell[1], cell[2]);
       }
+    }
   }
 }
 
@@ -719,8 +756,13 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
   // parity of a centre depends on every crossing below it.
   const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
   const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
-  for (int64_t x = first(0); x <= last(0); ++x)
-    for (int64_t y = first(1); y <= last(1); ++y) {
+  // A centre exactly inside the projection lies in one of the footprint's columns.
+  Footprint footprint(v, touchedCells(v, gridSize_), 0.0);
+  for (int64_t x = first(0); x <= last(0); ++x) {
+    int64_t yFirst = first(1), yLast = last(1);
+    if (!footprint.row(0, x, 1, yFirst, yLast)) continue;
+    stats_.candidatePairs += uint64_t(yLast - yFirst + 1);
+    for (int64_t y = yFirst; y <= yLast; ++y) {
       const double cx = double(x) + 0.5, cy = double(y) + 0.5;
       bool inside = true;
       for (int i = 0; i < 3 && inside; ++i) {
@@ -736,6 +778,7 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
       crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), std::isfinite(z) ? std::clamp(z, zLo, zHi) : 0.5 * (zLo + zHi)});
       ++stats_.crossings;
     }
+  }
 }
 
 void Voxelizer::fillSolid() {

@@ -47,7 +47,7 @@ int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string&
 
 struct VoxelizeStats {
   uint64_t triangles = 0;
-  uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred
+  uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred (thin, sample, solid fill: columns tested)
   uint64_t exactTests = 0;      // pairs sent to the exact predicate
   uint64_t crossings = 0;       // solid fill: scanline crossings
   uint64_t openRays = 0;        // solid fill: rays skipped for an odd number of crossings

@@ -415,3 +415,123 @@ TEST(HardCases, ASliverAlongTheGridDiagonalHasCandidatesNearItsVoxels) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+namespace {
+
+// Slivers 1e-11 off lines (the grid's diagonal, then lines in random
+// directions), every other one 0.7 voxels off instead, so that sampling rays hit it.
+std::vector<std::array<Vec3, 3>> slivers(int depth, int count) {
+  const double n = double(int64_t{1} << depth);
+  std::vector<std::array<Vec3, 3>> out{{{{0, 0, 0}, {n, n, n}, {n / 2, n / 2, n / 2 + 1e-11 * n}}}};
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0.0, n), t(0.05, 0.95);
+  for (int i = 0; i < count; ++i) {
+    std::array<Vec3, 3> v;
+    v[0] = {u(rng), u(rng), u(rng)}, v[1] = {u(rng), u(rng), u(rng)};
+    const double s = t(rng);
+    for (int a = 0; a < 3; ++a) v[2][a] = v[0][a] + s * (v[1][a] - v[0][a]);
+    v[2][i % 3] += i % 2 == 0 ? 1e-11 * n : 0.7;
+    out.push_back(v);
+  }
+  return out;
+}
+
+// A closed thin tetrahedron on the diagonal sliver, for solid fill.
+TriangleMesh sliverTetrahedron(int depth) {
+  const double n = double(int64_t{1} << depth);
+  return {{{0, 0, 0}, {n, n, n}, {n / 2, n / 2, n / 2 + 1e-11 * n}, {n / 2 + 2.5, n / 2 - 1.5, n / 2 + 0.7}},
+          {{0, 1, 2}, {0, 3, 1}, {1, 3, 2}, {2, 3, 0}}};
+}
+
+uint64_t digest(const std::vector<uint64_t>& keys) {
+  uint64_t h = 1469598103934665603ull;  // FNV-1a over the sorted keys
+  for (uint64_t k : keys) h = (h ^ k) * 1099511628211ull;
+  return h;
+}
+
+struct ModeCase {
+  const char* name;
+  VoxelMode mode;
+  Fill fill;
+  int depth;
+};
+
+const ModeCase kModeCases[] = {{"thin", VoxelMode::Thin, Fill::Surface, 9},
+                               {"sample", VoxelMode::Sample, Fill::Surface, 9},
+                               {"solid", VoxelMode::Conservative, Fill::Solid, 9},
+                               {"exact", VoxelMode::Exact, Fill::Surface, 6}};
+
+}  // namespace
+
+TEST(HardCases, SliverVoxelsOfEveryModeAreThoseOfTheBoundingBoxLoop) {
+  // Digests of the voxels each mode gave when it visited every column of the
+  // bounding box (commit 2c55a57): bounding the columns by the triangle
+  // changed the work, not one voxel.
+  const struct {
+    uint64_t voxels, digest;
+  } before[] = {{21170, 3296658820929195250ull},
+                {3622, 3913957331786592691ull},
+                {31231, 4292953302686490601ull},
+                {4949, 17449807073651963665ull}};
+  for (size_t m = 0; m < std::size(kModeCases); ++m) {
+    const ModeCase& mc = kModeCases[m];
+    std::vector<uint64_t> all;
+    for (const auto& v : slivers(mc.depth, 60)) {
+      Voxelizer voxelizer(kUnitGrid, mc.depth, mc.mode, mc.fill);
+      if (mc.fill == Fill::Solid) {
+        const TriangleMesh tetra = sliverTetrahedron(mc.depth);
+        for (const auto& t : tetra.triangles) {
+          const Vec3 w[3] = {tetra.vertices[t[0]], tetra.vertices[t[1]], tetra.vertices[t[2]]};
+          voxelizer.addInVoxelUnits(w);
+        }
+      }
+      voxelizer.addInVoxelUnits(v.data());
+      const std::vector<uint64_t> keys = keysOf(voxelizer.finish());
+      all.push_back(keys.size());
+      all.push_back(digest(keys));
+    }
+    uint64_t voxels = 0;
+    for (size_t i = 0; i < all.size(); i += 2) voxels += all[i];
+    EXPECT_EQ(voxels, before[m].voxels) << mc.name;
+    EXPECT_EQ(digest(all), before[m].digest) << mc.name;
+  }
+}
+
+TEST(HardCases, EveryModesCandidatesFollowTheSliversVoxels) {
+  // The work of every mode (cells, columns or rays examined) within a small
+  // factor of the voxels the triangle touches, where the bounding box had
+  // n^2 columns: the diagonal sliver, then slivers in other directions.
+  // (Off the middle along z its projection onto (x, y) has no area, and
+  // solid fill skips it; along x it has.)
+  for (int depth : {7, 12}) {
+    const double n = double(int64_t{1} << depth);
+    for (int off : {2, 0}) {
+      Vec3 v[3] = {{0, 0, 0}, {n, n, n}, {n / 2, n / 2, n / 2}};
+      v[2][off] += 1e-11 * n;
+      Voxelizer touched(kUnitGrid, depth, VoxelMode::Conservative);
+      touched.addInVoxelUnits(v);
+      const uint64_t voxels = touched.finish().voxelCount();
+      for (const ModeCase& mc : kModeCases) {
+        Voxelizer voxelizer(kUnitGrid, depth, mc.mode, mc.fill);
+        voxelizer.addInVoxelUnits(v);
+        voxelizer.finish();
+        ASSERT_LE(voxelizer.stats().candidatePairs, 4 * voxels) << mc.name << " at depth " << depth << ", off along " << off;
+      }
+    }
+  }
+  for (const auto& v : slivers(6, 200)) {
+    Voxelizer touched(kUnitGrid, 6, VoxelMode::Conservative);
+    touched.addInVoxelUnits(v.data());
+    const uint64_t voxels = touched.finish().voxelCount();
+    for (const ModeCase& mc : kModeCases) {
+      Voxelizer voxelizer(kUnitGrid, 6, mc.mode, mc.fill);
+      voxelizer.addInVoxelUnits(v.data());
+      voxelizer.finish();
+      ASSERT_LE(voxelizer.stats().candidatePairs, 4 * voxels + 8) << mc.name;
+    }
+  }
+}
+
+}  // namespace svodag
