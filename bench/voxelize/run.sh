@@ -27,5 +27,13 @@ scans=("$top/data/bunny.ply")
   echo
   "$build/bench/voxelize_bench" --cubes 9,10,11,12 --slivers 12,13,14,15,16,17,18 --repeat 3
   cat "$top/bench/voxelize/hard_shapes.md"
+  echo
+  echo "## The diagonal sliver in every mode"
+  echo
+  echo "Made by \`build/bench/voxelize_bench --sliver-modes 12,13,14,15,16,17,18 --repeat 3\` (commit"
+  echo "$(git -C "$top" rev-parse --short HEAD), $(nproc) cores)."
+  echo
+  "$build/bench/voxelize_bench" --sliver-modes 12,13,14,15,16,17,18 --repeat 3
+  cat "$top/bench/voxelize/sliver_modes.md"
 } >"$top/docs/voxelize.md"
 cat "$top/docs/voxelize.md"

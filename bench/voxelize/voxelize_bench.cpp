@@ -2,11 +2,12 @@
 // meshToVolume (unsigned distance field, narrow band of one voxel) on the same
 // mesh and grid, in the same run. Prints a Markdown table.
 //   voxelize_bench MESH... [--depths 12,13] [--repeat 3] [--no-peer]
-//                  [--cubes 9,10,11,12] [--slivers 12,14,16,18]
+//                  [--cubes 9,10,11,12] [--slivers 12,14,16,18] [--sliver-modes 12,14,16,18]
 // --no-peer skips OpenVDB (for profiling svodag alone). --cubes and
 // --slivers print the hard shapes' tables instead (docs/voxelize.md): a cube
 // with its faces on grid planes beside the same cube turned by 0.01 rad, and
-// a sliver along the grid's diagonal beside a normal triangle.
+// a sliver along the grid's diagonal beside a normal triangle;
+// --sliver-modes prints that sliver's work in every mode.
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/MeshToVolume.h>
 
@@ -56,13 +57,14 @@ struct Run {
 
 // One thread, the grid fitted to the mesh's bounds as in a build; the best
 // of `repeat` in CPU seconds, which a loaded machine disturbs less than wall time.
-Run voxelizeAlone(const TriangleMesh& mesh, int depth, int repeat) {
+Run voxelizeAlone(const TriangleMesh& mesh, int depth, int repeat, VoxelMode mode = VoxelMode::Conservative,
+                  Fill fill = Fill::Surface) {
   const WorldTransform transform = fitGrid(meshBounds(mesh, "shape"), depth, "shape");
   Run run;
   run.seconds = 1e300;
   for (int i = 0; i < repeat; ++i) {
     const std::clock_t start = std::clock();
-    run.voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &run.stats, 1).voxelCount();
+    run.voxels = voxelizeMesh(mesh, transform, depth, mode, fill, &run.stats, 1).voxelCount();
     run.seconds = std::min(run.seconds, double(std::clock() - start) / CLOCKS_PER_SEC);
   }
   return run;
@@ -114,6 +116,37 @@ void sliverRows(const std::vector<int>& depths, int repeat) {
   }
 }
 
+void sliverModeRows(const std::vector<int>& depths, int repeat) {
+  // The diagonal sliver in every mode. Solid fill takes it 1e-11 off the
+  // middle along x instead: along z its projection onto (x, y) has no area,
+  // and no ray along z is tested at all. A lone triangle is open, so solid
+  // fill sets no voxel; its work is the rays it tests.
+  const TriangleMesh alongZ{{{0, 0, 0}, {1, 1, 1}, {0.5, 0.5, 0.5 + 1e-11}}, {{0, 1, 2}}};
+  const TriangleMesh alongX{{{0, 0, 0}, {1, 1, 1}, {0.5 + 1e-11, 0.5, 0.5}}, {{0, 1, 2}}};
+  const struct {
+    const char* name;
+    VoxelMode mode;
+    Fill fill;
+    const TriangleMesh* mesh;
+  } modes[] = {{"conservative", VoxelMode::Conservative, Fill::Surface, &alongZ},
+               {"thin", VoxelMode::Thin, Fill::Surface, &alongZ},
+               {"sample", VoxelMode::Sample, Fill::Surface, &alongZ},
+               {"solid (off along x)", VoxelMode::Conservative, Fill::Solid, &alongX},
+               {"exact", VoxelMode::Exact, Fill::Surface, &alongZ}};
+  std::printf("| mode | depth | voxels | candidates | exact | candidates / touched voxel | s | ns per touched voxel |\n"
+              "|---|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (const auto& m : modes)
+    for (int depth : depths) {
+      // The voxels the triangle touches (conservative's): the yardstick for every mode's work.
+      const uint64_t touched = voxelizeAlone(*m.mesh, depth, 1).voxels;
+      const Run run = voxelizeAlone(*m.mesh, depth, repeat, m.mode, m.fill);
+      std::printf("| %s | %d | %llu | %llu | %llu | %.2f | %.3f | %.0f |\n", m.name, depth, (unsigned long long)run.voxels,
+                  (unsigned long long)run.stats.candidatePairs, (unsigned long long)run.stats.exactTests,
+                  double(run.stats.candidatePairs) / double(touched), run.seconds, run.seconds / double(touched) * 1e9);
+      std::fflush(stdout);
+    }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -121,7 +154,7 @@ int main(int argc, char** argv) {
   std::vector<int> depths{12, 13};
   int repeat = 3;
   bool peer = true;
-  std::vector<int> cubeDepths, sliverDepths;
+  std::vector<int> cubeDepths, sliverDepths, sliverModeDepths;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--depths" && i + 1 < argc) {
@@ -134,14 +167,17 @@ int main(int argc, char** argv) {
       cubeDepths = bench::parseDepthList(argv[++i]);
     } else if (arg == "--slivers" && i + 1 < argc) {
       sliverDepths = bench::parseDepthList(argv[++i]);
+    } else if (arg == "--sliver-modes" && i + 1 < argc) {
+      sliverModeDepths = bench::parseDepthList(argv[++i]);
     } else {
       meshes.push_back(arg);
     }
   }
-  if (!cubeDepths.empty() || !sliverDepths.empty()) {
+  if (!cubeDepths.empty() || !sliverDepths.empty() || !sliverModeDepths.empty()) {
     if (!cubeDepths.empty()) cubeRows(cubeDepths, repeat);
     if (!cubeDepths.empty() && !sliverDepths.empty()) std::printf("\n");
     if (!sliverDepths.empty()) sliverRows(sliverDepths, repeat);
+    if (!sliverModeDepths.empty()) sliverModeRows(sliverModeDepths, repeat);
     return 0;
   }
   openvdb::initialize();
