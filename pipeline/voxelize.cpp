@@ -294,6 +294,12 @@ CellRange intersect(const CellRange& r, const CellRange& window) {
   return out;
 }
 
+bool covers(const CellRange& box, const CellRange& r) {
+  for (int a = 0; a < 3; ++a)
+    if (r.lo[a] < box.lo[a] || r.hi[a] > box.hi[a]) return false;
+  return true;
+}
+
 bool outsideGrid(const Vec3 v[3], int64_t gridSize) {
   for (int a = 0; a < 3; ++a) {
     const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
@@ -383,6 +389,19 @@ class Footprint {
     }
     margin_ = 1e-9 * far + extraMargin;  // far above the clipping's rounding (about 1e-15 of `far`)
     usable_ = far < 0x1p60;  // beyond 2^60 voxels the clipping's differences could overflow: no narrowing
+  }
+
+  // Narrows [first, last] to the rows along a where the triangle meets
+  // `box`; false when it misses the box. A tile's window cuts a sliver's
+  // bounding box in many tiles the sliver itself never reaches.
+  bool rowsInBox(int a, const CellRange& box, int64_t& first, int64_t& last) const {
+    if (!usable_) return true;
+    const int b = (a + 1) % 3, c = (a + 2) % 3;
+    Polygon piece = clipToSlab(whole_, b, double(box.lo[b]) - margin_, double(box.hi[b] + 1) + margin_);
+    if (piece.size > 0) piece = clipToSlab(piece, c, double(box.lo[c]) - margin_, double(box.hi[c] + 1) + margin_);
+    if (piece.size == 0) return false;
+    cellsOfPolygon(piece, a, margin_, first, last);
+    return first <= last;
   }
 
   // Narrows [first, last] to the columns along b of row pa that the
@@ -561,11 +580,15 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // and the footprint, a voxel wider there than anywhere else, leave.
   Footprint footprint(v, range, exactOnly ? 0.5 : 0.0);
   const bool clipToColumns = exactOnly || (!onAxisPlane && (widen > 1 || tests.columnAlways));
+  // Every cell set touches the triangle: the rows where it meets the window.
+  int64_t paFirst = loop.lo[a], paLast = loop.hi[a];
+  if (!covers(window_, range) && !footprint.rowsInBox(a, window_, paFirst, paLast)) return;
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
   uint64_t candidates = 0;  // counted here, added to stats_ once: a member would be stored every column
-  for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
+  stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
+  for (int64_t pa = paFirst; pa <= paLast; ++pa) {
     // The columns of this row that the projection onto (a, b) may touch. A
     // column outside [lo, hi] has a computed edge function below -colError
     // (the bound is far above the rounding of lo and hi), so it is out; each
@@ -677,10 +700,18 @@ void Voxelizer::thin(const Vec3 v[3]) {
   }
   const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
   const double planeOffset = dot(n, v[0]);
-  // A column's diamond lies in its square: the footprint's columns hold every one the test can pass.
+  // A column's diamond lies in its square: the footprint's columns hold
+  // every one the test can pass. Its voxel lies within a cell along c of
+  // the triangle's points over the square (|n_a|, |n_b| <= |n_c|), so the
+  // window, two cells taller, holds every triangle that sets one of its voxels.
   Footprint footprint(v, touched, 0.0);
+  CellRange box = window_;
+  box.lo[c] -= 2, box.hi[c] += 2;
+  int64_t paFirst = range.lo[a], paLast = range.hi[a];
+  if (!covers(box, touched) && !footprint.rowsInBox(a, box, paFirst, paLast)) return;
   int64_t cell[3];
-  for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
+  stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
+  for (int64_t pa = paFirst; pa <= paLast; ++pa) {
     int64_t pbFirst = range.lo[b], pbLast = range.hi[b];
     if (!footprint.row(a, pa, b, pbFirst, pbLast)) continue;
     stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
@@ -701,7 +732,8 @@ void Voxelizer::sample(const Vec3 v[3]) {
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
   const double planeOffset = dot(n, v[0]);
   // A ray through a column's centre meets the triangle only inside the footprint's columns.
-  Footprint footprint(v, touchedCells(v, gridSize_), 0.0);
+  const CellRange touched = touchedCells(v, gridSize_);
+  Footprint footprint(v, touched, 0.0);
   int64_t cell[3];
   for (int c = 0; c < 3; ++c) {
     if (n[c] == 0) continue;  // the rays along c run parallel to the triangle
@@ -718,7 +750,14 @@ void Voxelizer::sample(const Vec3 v[3]) {
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
     const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
     const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
-    for (int64_t pa = first(a); pa <= last(a); ++pa) {
+    // The crossing's height is clamped to the triangle's, maybe far from the
+    // exact one where n_c is rounding: the window bounds only a and b.
+    CellRange box = window_;
+    box.lo[c] = touched.lo[c], box.hi[c] = touched.hi[c];
+    int64_t paFirst = first(a), paLast = last(a);
+    if (!covers(box, touched) && !footprint.rowsInBox(a, box, paFirst, paLast)) continue;
+    stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
+    for (int64_t pa = paFirst; pa <= paLast; ++pa) {
       int64_t pbFirst = first(b), pbLast = last(b);
       if (!footprint.row(a, pa, b, pbFirst, pbLast)) continue;
       stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
@@ -757,8 +796,14 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
   const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
   const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
   // A centre exactly inside the projection lies in one of the footprint's columns.
-  Footprint footprint(v, touchedCells(v, gridSize_), 0.0);
-  for (int64_t x = first(0); x <= last(0); ++x) {
+  const CellRange touched = touchedCells(v, gridSize_);
+  Footprint footprint(v, touched, 0.0);
+  CellRange box = window_;
+  box.lo[2] = touched.lo[2], box.hi[2] = touched.hi[2];
+  int64_t xFirst = first(0), xLast = last(0);
+  if (!covers(box, touched) && !footprint.rowsInBox(0, box, xFirst, xLast)) return;
+  stats_.rows += uint64_t(std::max<int64_t>(0, xLast - xFirst + 1));
+  for (int64_t x = xFirst; x <= xLast; ++x) {
     int64_t yFirst = first(1), yLast = last(1);
     if (!footprint.row(0, x, 1, yFirst, yLast)) continue;
     stats_.candidatePairs += uint64_t(yLast - yFirst + 1);
@@ -848,6 +893,7 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
       total->triangles += share.stats_.triangles;
       total->candidatePairs += share.stats_.candidatePairs;
       total->exactTests += share.stats_.exactTests;
+      total->rows += share.stats_.rows;
       total->crossings += share.stats_.crossings;
       total->openRays += share.stats_.openRays;
     }

@@ -49,6 +49,7 @@ struct VoxelizeStats {
   uint64_t triangles = 0;
   uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred (thin, sample, solid fill: columns tested)
   uint64_t exactTests = 0;      // pairs sent to the exact predicate
+  uint64_t rows = 0;            // rows of columns walked (each clips the triangle to its slab)
   uint64_t crossings = 0;       // solid fill: scanline crossings
   uint64_t openRays = 0;        // solid fill: rays skipped for an odd number of crossings
 };

@@ -534,4 +534,47 @@ TEST(HardCases, EveryModesCandidatesFollowTheSliversVoxels) {
   }
 }
 
+TEST(HardCases, SliversInTilesCostWhatTheyTouchThere) {
+  // A tile's window cuts a sliver's bounding box in tiles the sliver never
+  // reaches (8^3 tiles of 64^3 voxels here): each mode's work over all the
+  // tiles follows its voxels, and the tiles' voxels together are the grid's.
+  constexpr int kDepth = 9, kTile = 64, kTiles = (1 << kDepth) / kTile;
+  const double n = double(1 << kDepth);
+  std::vector<std::array<Vec3, 3>> shapes = slivers(kDepth, 12);
+  shapes.push_back({{{0, 0, 0}, {n, n, n}, {n / 2 + 1e-11 * n, n / 2, n / 2}}});
+  std::vector<ModeCase> modes(std::begin(kModeCases), std::end(kModeCases));
+  modes.push_back({"conservative", VoxelMode::Conservative, Fill::Surface, kDepth});
+  for (const auto& v : shapes) {
+    Voxelizer touched(kUnitGrid, kDepth, VoxelMode::Conservative);
+    touched.addInVoxelUnits(v.data());
+    const uint64_t voxels = touched.finish().voxelCount();
+    for (const ModeCase& mc : modes) {
+      Voxelizer whole(kUnitGrid, kDepth, mc.mode, mc.fill);
+      whole.addInVoxelUnits(v.data());
+      const std::vector<uint64_t> expected = keysOf(whole.finish());
+      std::vector<uint64_t> tiled;
+      uint64_t candidates = 0, rows = 0;
+      for (int x = 0; x < kTiles; ++x)
+        for (int y = 0; y < kTiles; ++y)
+          for (int z = 0; z < kTiles; ++z) {
+            Voxelizer tile(kUnitGrid, kDepth, mc.mode, mc.fill);
+            tile.setWindow({x * kTile, y * kTile, z * kTile}, {x * kTile + kTile - 1, y * kTile + kTile - 1, z * kTile + kTile - 1});
+            tile.addInVoxelUnits(v.data());
+            for (uint64_t key : keysOf(tile.finish())) tiled.push_back(key);
+            candidates += tile.stats().candidatePairs;
+            rows += tile.stats().rows;
+          }
+      std::sort(tiled.begin(), tiled.end());
+      ASSERT_EQ(tiled, expected) << mc.name;
+      // `sample` and solid fill test each ray once in every tile along it:
+      // a crossing's computed height may be rounding where the ray runs
+      // nearly parallel to the triangle, and parity needs every crossing.
+      const uint64_t along = mc.mode == VoxelMode::Sample || mc.fill == Fill::Solid ? kTiles : 1;
+      ASSERT_LE(candidates, along * (4 * voxels + 64)) << mc.name;
+      // Rows: about one per voxel column of the sliver in each tile it reaches, not one per row of every tile.
+      ASSERT_LE(rows, along * (4 * voxels + 64)) << mc.name;
+    }
+  }
+}
+
 }  // namespace svodag
