@@ -577,7 +577,7 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // cells by a wide window: the footprint bounds them instead by what the
   // triangle reaches there (and the row's columns when the projection onto
   // (a, b) has no exact area). `exact` visits every cell the plane's window
-  // and the footprint, a voxel wider there than anywhere else, leave.
+  // and the footprint (its slabs half a voxel wider than the other modes') leave.
   Footprint footprint(v, range, exactOnly ? 0.5 : 0.0);
   const bool clipToColumns = exactOnly || (!onAxisPlane && (widen > 1 || tests.columnAlways));
   // Every cell set touches the triangle: the rows where it meets the window.
