@@ -751,15 +751,36 @@ void Voxelizer::sample(const Vec3 v[3]) {
     const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
     const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
     // The crossing's height is clamped to the triangle's, maybe far from the
-    // exact one where n_c is rounding: the window bounds only a and b.
+    // exact one where n_c is rounding: the footprint bounds only a and b.
     CellRange box = window_;
     box.lo[c] = touched.lo[c], box.hi[c] = touched.hi[c];
     int64_t paFirst = first(a), paLast = last(a);
     if (!covers(box, touched) && !footprint.rowsInBox(a, box, paFirst, paLast)) continue;
+    // Whether no ray through [pa0, pa1] x [pb0, pb1] can cross inside the
+    // window along c: the computed heights lie within twice their rounding
+    // of those at the four corner rays (t is affine in the ray).
+    const bool cutAlongC = window_.lo[c] > touched.lo[c] || window_.hi[c] < touched.hi[c];
+    auto missesWindow = [&](int64_t pa0, int64_t pa1, int64_t pb0, int64_t pb1) {
+      if (!cutAlongC || pa0 > pa1 || pb0 > pb1) return false;
+      double tLo = INFINITY, tHi = -INFINITY, scale = 0;
+      for (int64_t pa : {pa0, pa1})
+        for (int64_t pb : {pb0, pb1}) {
+          const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
+          const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
+          tLo = std::min(tLo, t), tHi = std::max(tHi, t);
+          scale = std::max(scale, std::abs(planeOffset) + std::abs(n[a] * ca) + std::abs(n[b] * cb));
+        }
+      const double error = 2 * kTolerance * scale / std::abs(n[c]);
+      if (!std::isfinite(tLo) || !std::isfinite(tHi) || !std::isfinite(error)) return false;
+      const int side = n[c] > 0 ? 1 : -1;
+      return cellOfHeight(std::clamp(tHi + error, cLo, cHi), side, gridSize_) < window_.lo[c] ||
+             cellOfHeight(std::clamp(tLo - error, cLo, cHi), side, gridSize_) > window_.hi[c];
+    };
+    if (missesWindow(paFirst, paLast, first(b), last(b))) continue;
     stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
     for (int64_t pa = paFirst; pa <= paLast; ++pa) {
       int64_t pbFirst = first(b), pbLast = last(b);
-      if (!footprint.row(a, pa, b, pbFirst, pbLast)) continue;
+      if (!footprint.row(a, pa, b, pbFirst, pbLast) || missesWindow(pa, pa, pbFirst, pbLast)) continue;
       stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
       for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
         const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;

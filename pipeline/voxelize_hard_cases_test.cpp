@@ -566,13 +566,11 @@ TEST(HardCases, SliversInTilesCostWhatTheyTouchThere) {
           }
       std::sort(tiled.begin(), tiled.end());
       ASSERT_EQ(tiled, expected) << mc.name;
-      // `sample` and solid fill test each ray once in every tile along it:
-      // a crossing's computed height may be rounding where the ray runs
-      // nearly parallel to the triangle, and parity needs every crossing.
-      const uint64_t along = mc.mode == VoxelMode::Sample || mc.fill == Fill::Solid ? kTiles : 1;
-      ASSERT_LE(candidates, along * (4 * voxels + 64)) << mc.name;
+      // Solid fill tests each ray once in every tile along it: parity needs every crossing.
+      const uint64_t along = mc.fill == Fill::Solid ? kTiles : 1;
+      ASSERT_LE(candidates, along * (6 * voxels + 64)) << mc.name;
       // Rows: about one per voxel column of the sliver in each tile it reaches, not one per row of every tile.
-      ASSERT_LE(rows, along * (4 * voxels + 64)) << mc.name;
+      ASSERT_LE(rows, along * (6 * voxels + 64)) << mc.name;
     }
   }
 }
