@@ -145,6 +145,9 @@ int main(int argc, char** argv) {
   buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
   buildCmd->add_option("--work", build.workDir, "work directory: a rerun of an interrupted build continues there (default: OUTPUT.work, removed when done)");
   buildCmd->add_flag("--keep-work", build.keepWork, "keep the bins and tile DAGs in the work directory");
+  std::string maxDisk;
+  buildCmd->add_option("--max-voxels", build.maxVoxels, "stop the build (exit 7) once its tiles hold more voxels than this (default: no limit)");
+  buildCmd->add_option("--max-disk", maxDisk, "stop the build (exit 7) before its work directory holds more than this, e.g. 20G (default: no limit)");
   bool each = false;
   buildCmd->add_flag("--each", each, "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
 
@@ -192,6 +195,7 @@ int main(int argc, char** argv) {
       if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
+      if (!maxDisk.empty()) build.maxDisk = parseByteSize(maxDisk, "--max-disk");
       return each ? runBuildEach(build) : runBuild(build);
     }
     if (*planCmd) {

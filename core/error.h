@@ -12,6 +12,7 @@ enum class ErrorKind {
   Input = 3,     // a malformed mesh or volume given as input
   Format = 4,    // a .svdag file that fails validation
   Io = 5,        // reading or writing the disk failed
+  Limit = 7,     // a build exceeded a limit set for it (--max-voxels, --max-disk)
   Internal = 70  // a broken invariant: a bug in svodag
 };
 

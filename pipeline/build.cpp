@@ -287,21 +287,41 @@ void writeText(const std::string& path, const std::string& text) {
   out.commit();
 }
 
-// Refuses a stage that would fill the disk, before it starts.
-void checkFreeSpace(const std::string& dir, uint64_t needed, const std::string& stage) {
+// The bytes this user may still write on dir's file system.
+// SVODAG_TEST_FREE_BYTES stands in for it, for tests only (tests/limits_test.sh:
+// a full disk without a mount).
+std::optional<uint64_t> freeBytes(const std::string& dir) {
+  if (const char* fake = std::getenv("SVODAG_TEST_FREE_BYTES")) return std::strtoull(fake, nullptr, 10);
   struct statvfs fs{};
-  if (::statvfs(dir.c_str(), &fs) != 0) return;  // cannot tell: the writes will report it
-  const uint64_t free = uint64_t(fs.f_bavail) * fs.f_frsize;
-  if (free < needed)
-    throw Error(ErrorKind::Io, dir + ": " + stage + " needs about " + std::to_string(needed >> 20) + " MiB, " +
-                                   std::to_string(free >> 20) + " MiB are free (nothing finished was lost; free some space and run the same command again)");
+  if (::statvfs(dir.c_str(), &fs) != 0) return std::nullopt;  // cannot tell: the writes will report it
+  return uint64_t(fs.f_bavail) * fs.f_frsize;
+}
+
+// Refuses a write that would fill the disk, before it starts.
+void checkFreeSpace(const std::string& dir, uint64_t needed, const std::string& stage) {
+  const std::optional<uint64_t> free = freeBytes(dir);
+  if (free && *free < needed)
+    throw Error(ErrorKind::Io, std::to_string(*free) + " bytes left on the file system of " + dir + ", the build needs about " +
+                                   std::to_string(needed) + " more for " + stage +
+                                   " (nothing finished was lost; free some space and run the same command again)");
+}
+
+// --max-disk: refuses a stage that would take the work directory, which
+// holds `used` bytes, past the limit; `where` is "at tile T", "before ...".
+void checkDiskLimit(uint64_t maxDisk, uint64_t used, uint64_t needed, const std::string& stage) {
+  if (maxDisk > 0 && used + needed > maxDisk)
+    throw Error(ErrorKind::Limit, "the build exceeded its limit of " + std::to_string(maxDisk) + " bytes in its work directory " + stage +
+                                      " (it holds " + std::to_string(used) + " bytes" +
+                                      (needed > 0 ? " and needs about " + std::to_string(needed) + " more" : "") +
+                                      "; its finished work is kept: run it again with a larger --max-disk to continue)");
 }
 
 uint64_t filesBytes(const std::vector<std::string>& paths) {
   uint64_t total = 0;
   for (const auto& p : paths) {
     std::error_code error;
-    total += std::filesystem::file_size(p, error);
+    const uint64_t bytes = std::filesystem::file_size(p, error);
+    if (!error) total += bytes;  // a missing file holds nothing (file_size gives -1)
   }
   return total;
 }
@@ -513,7 +533,9 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::v
     }
   }
   if (c.planJournal) throw Error(ErrorKind::Input, c.work.bins() + ": the plan's bins are missing or damaged (run svodag plan again)");
-  checkFreeSpace(c.work.root(), uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20), "partitioning the triangles");
+  const uint64_t binBytes = uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20);
+  checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
+  checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
   c.progress.beginStage("partition", report.triangles, "triangles");
   TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
   std::vector<Triangle> batch;
@@ -558,6 +580,8 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
                                                     journalCount(e[6], c.work.journal())};
   std::vector<uint64_t> todo;
   uint64_t reused = 0;  // empty tiles too: the progress counts every tile
+  // What the finished tiles hold, for the limits (--max-voxels, --max-disk).
+  uint64_t keptVoxels = 0, keptBytes = 0, largestTileBytes = 1u << 20;
   for (uint64_t tile : tiles) {
     if (c.shards > 1 && tile % uint64_t(c.shards) != uint64_t(c.shard)) continue;  // another shard's: not read here
     const auto it = finished.find(tile);
@@ -579,6 +603,8 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     ++reused;
     // The report counts the tiles that hold voxels, and these among them.
     if (it->second.voxels > 0) ++report.tilesReused;
+    keptVoxels += it->second.voxels;
+    keptBytes += it->second.bytes;
   }
   if (!c.buildTiles && !todo.empty()) {
     // A merge builds no tile: say which are missing, and whose they are.
@@ -606,7 +632,18 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   for (uint64_t tile : todo) bySize.push_back({bins.triangles(binOf(tile)), tile});
   std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
-  checkFreeSpace(c.work.root(), 1u << 20, "building the tiles");
+  keptBytes += filesBytes({c.work.bins()});
+  // Checked before each tile (the disk: room for one more of the largest so
+  // far) and after it (the limits): a build stops at the next tile.
+  auto checkLimits = [&](const std::string& where) {
+    if (c.options.maxVoxels > 0 && keptVoxels > c.options.maxVoxels)
+      throw Error(ErrorKind::Limit, "the build exceeded its limit of " + std::to_string(c.options.maxVoxels) + " voxels " + where + " (" +
+                                        std::to_string(keptVoxels) +
+                                        " voxels in its finished tiles; they are kept: run it again with a larger --max-voxels to continue)");
+    checkDiskLimit(c.options.maxDisk, keptBytes, 0, where);
+  };
+  checkLimits("before building the tiles");
+  checkFreeSpace(c.work.root(), largestTileBytes, "building the tiles");
   c.progress.beginStage("tiles", tiles.size(), "tiles");
   c.progress.advance(reused);
   std::atomic<size_t> next{0};
@@ -618,6 +655,10 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
         const uint64_t tile = todo[i];
+        {
+          std::lock_guard guard(finishedLock);
+          checkFreeSpace(c.work.root(), largestTileBytes, "building tile " + std::to_string(tile));
+        }
         const TileOutcome outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile));
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
@@ -630,6 +671,10 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           finished[tile] = record;
           totals.candidatePairs += outcome.voxelize.candidatePairs;
           totals.exactTests += outcome.voxelize.exactTests;
+          keptVoxels += outcome.voxels;
+          keptBytes += outcome.fileBytes;
+          largestTileBytes = std::max(largestTileBytes, outcome.fileBytes);
+          checkLimits("at tile " + std::to_string(tile));
         }
         c.progress.advance();
         c.progress.addVoxels(outcome.voxels);
@@ -681,7 +726,9 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
   std::vector<std::string> tilePaths;
   for (const auto& t : tileFiles) tilePaths.push_back(t.path);
   // The merged levels, and per level a remapped copy of the tiles' level and its map.
-  checkFreeSpace(c.work.root(), 3 * filesBytes(tilePaths), "merging the tiles");
+  const uint64_t tileBytes = filesBytes(tilePaths);
+  checkFreeSpace(c.work.root(), 3 * tileBytes, "before merging the tiles");
+  checkDiskLimit(c.options.maxDisk, tileBytes + filesBytes({c.work.bins()}), 3 * tileBytes, "before merging the tiles");
   c.progress.beginStage("merge", uint64_t(c.grid.depth - 1), "levels");
   MergeOptions merge;
   merge.levelPath = [&](int g) { return c.work.level(g); };

@@ -33,6 +33,10 @@ struct BuildOptions {
   bool strict = false;        // a bad input file fails the build instead of being skipped
   bool keepWork = false;      // keep the bins and tiles after the file is written
   bool planOnly = false;      // svodag plan: scan and partition, then stop (needs workDir)
+  // Limits on one build's work (docs/robustness.md, "Limits on a build"),
+  // not part of the manifest: a rerun with larger ones continues. 0: none.
+  uint64_t maxVoxels = 0;  // voxels in the tiles built and kept
+  uint64_t maxDisk = 0;    // bytes the work directory may hold
 };
 
 // The tiled build in steps, for a cluster's scheduler (docs/cluster.md):

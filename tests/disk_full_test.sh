@@ -27,8 +27,12 @@ set +e
 "$svodag" "${args[@]}" -o "$disk/out.svdag" --work "$disk/work" 2>"$dir/err"; code=$?
 set -e
 [ $code -eq 5 ] || { cat "$dir/err" >&2; fail "a full disk exited $code, not 5 (I/O)"; }
-grep -q "the disk is full" "$dir/err" || fail "the error does not say the disk is full: $(cat "$dir/err")"
-grep -q "$disk/work/tiles/" "$dir/err" || fail "the error does not name the file: $(cat "$dir/err")"
+# Either a write found the disk full (naming the file), or the check before
+# a tile saw too little room for it (naming the file system).
+if ! grep -q "bytes left on the file system of $disk/work, the build needs about [0-9]* more for building tile" "$dir/err"; then
+  grep -q "the disk is full" "$dir/err" || fail "the error does not say the disk is full: $(cat "$dir/err")"
+  grep -q "$disk/work/tiles/" "$dir/err" || fail "the error does not name the file: $(cat "$dir/err")"
+fi
 [ -e "$disk/out.svdag" ] && fail "an output exists after the failure"
 kept=$(grep -c '^tile ' "$disk/work/journal" || true)
 [ "$kept" -gt 0 ] || fail "no tile was finished before the disk filled"
@@ -41,7 +45,7 @@ set +e
 "$svodag" "${args[@]}" -o "$disk/other.svdag" --work "$disk/work2" 2>"$dir/err2"; code=$?
 set -e
 [ $code -eq 5 ] || fail "an up-front refusal exited $code"
-grep -q "partitioning the triangles needs about" "$dir/err2" || fail "no up-front message: $(cat "$dir/err2")"
+grep -q "the build needs about [0-9]* more for partitioning the triangles" "$dir/err2" || fail "no up-front message: $(cat "$dir/err2")"
 rm -rf "$disk/work2"
 
 # Space freed: the same command resumes and finishes.
