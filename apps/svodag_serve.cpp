@@ -54,6 +54,11 @@ int main(int argc, char** argv) {
                  "seconds one build may run before it is killed and its job fails (default " +
                      std::to_string(svodag::service::RunnerConfig::kDefaultBuildTimeLimitSeconds) + "; 0: no limit)")
       ->check(CLI::NonNegativeNumber);
+  std::string buildMaxDisk;
+  app.add_option("--build-max-voxels", runner.maxVoxelsPerBuild,
+                 "--max-voxels of each build: past it the job fails (default " +
+                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildMaxVoxels) + "; 0: no limit)");
+  app.add_option("--build-max-disk", buildMaxDisk, "--max-disk of each build's work directory, e.g. 20G (default 64G; 0: no limit)");
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
@@ -76,6 +81,7 @@ int main(int argc, char** argv) {
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
     server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
+    if (!buildMaxDisk.empty()) runner.maxDiskPerBuild = buildMaxDisk == "0" ? 0 : svodag::parseByteSize(buildMaxDisk, "--build-max-disk");
     if (server.headerTimeoutSeconds < 1 || server.requestTimeoutSeconds < server.headerTimeoutSeconds)
       throw svodag::Error(svodag::ErrorKind::Usage, "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
     runner.root = server.root;

@@ -62,7 +62,7 @@ components:
         stage: {type: string, description: 'while running: scan, partition, tiles, merge, write'}
         percent: {type: number, nullable: true, description: of the stage}
         eta_s: {type: number, nullable: true, description: seconds left in the stage}
-        error: {type: string, description: "when failed, the build's message (it names the file and the place, by the name the client gave)"}
+        error: {type: string, description: "when failed, the build's message (it names the file and the place, by the name the client gave), or the limit it exceeded: 'the build exceeded the time limit of S s', 'the build exceeded its limit of N voxels at tile T (...)', 'the build exceeded its limit of N bytes in its work directory ...', 'N bytes left on the file system of DIR, the build needs about M more for ...' (service/README.md)"}
         dag: {type: string, description: 'when done, the URL of the DAG'}
         url: {type: string}
   responses:

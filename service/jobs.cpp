@@ -387,6 +387,8 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
                                    "--work", config_.root + "/.work/" + id, "--progress", "json", "--strict"};
   if (config_.threadsPerBuild > 0) args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
   if (!config_.memoryPerBuild.empty()) args.insert(args.end(), {"--memory", config_.memoryPerBuild});
+  if (config_.maxVoxelsPerBuild > 0) args.insert(args.end(), {"--max-voxels", std::to_string(config_.maxVoxelsPerBuild)});
+  if (config_.maxDiskPerBuild > 0) args.insert(args.end(), {"--max-disk", std::to_string(config_.maxDiskPerBuild)});
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);

@@ -64,6 +64,14 @@ struct RunnerConfig {
   // fails (0: no limit). A build held up (stopped, swapping) counts too.
   int timeLimitSeconds = kDefaultBuildTimeLimitSeconds;
   static constexpr int kDefaultBuildTimeLimitSeconds = 6 * 3600;  // the bunny at depth 17: 16 min (docs/scaling.md)
+  // --max-voxels and --max-disk of each build (0: none): a job past them
+  // fails with the build's message (service/README.md, "Limits").
+  uint64_t maxVoxelsPerBuild = kDefaultBuildMaxVoxels;
+  uint64_t maxDiskPerBuild = kDefaultBuildMaxDisk;
+  // About what the time limit allows at 20 ns per voxel (docs/scaling.md);
+  // the bunny at depth 17 (58.8 G voxels) needs a work directory of about 16 GB.
+  static constexpr uint64_t kDefaultBuildMaxVoxels = uint64_t{1} << 40;
+  static constexpr uint64_t kDefaultBuildMaxDisk = uint64_t{64} << 30;
 };
 
 class JobRunner {

@@ -8,6 +8,7 @@
 #     client knows them (never the server's absolute paths);
 #   - a build past --build-time-limit fails with that error (the build is
 #     held at a crash point, so it cannot finish first);
+#   - a build past --build-max-voxels fails with the build's error;
 #   - a DAG the catalogue cannot describe is refused for its own id only.
 #   tests/serve_files_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
@@ -164,6 +165,15 @@ grep -q '"error":"the build exceeded the time limit of 1 s"' "$work/body" || fai
 [ ! -e "$root/.work/$slow" ] && [ ! -e "$root/$slow.svdag" ] || fail "a build over its time limit left files"
 pgrep -f -- "--work $root/.work/$slow " >/dev/null && fail "the build over its time limit still runs"
 stop b
+
+# --- a build past --build-max-voxels fails with the build's own error ----------
+start d --build-max-voxels 1000
+big=$(submit "$base_d" '{"input": "scan.ply", "depth": 8}')
+wait_for "$base_d" "$big" failed
+grep -q '"error":"\(error: \)\?the build exceeded its limit of 1000 voxels at tile [0-9]* (' "$work/body" || fail "the voxel limit's error: $(cat "$work/body")"
+no_server_paths "$work/body" "the voxel limit's error"
+[ ! -e "$root/.work/$big" ] && [ ! -e "$root/$big.svdag" ] || fail "a build over its voxel limit left files"
+stop d
 
 # --- a DAG that cannot be described is refused for its own id only -------------
 # The first description the server makes throws (an exception no caller
