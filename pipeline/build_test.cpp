@@ -143,6 +143,21 @@ TEST(Build, PartitionBufferTakesWhatItUsesNotItsShare) {
   std::filesystem::remove(bins);
 }
 
+TEST(Build, SolidFillBinsASliverOnlyToTheColumnsItsProjectionMeets) {
+  // A sliver along the xy diagonal of an 8 x 8 grid of columns: its bounding
+  // box meets all 64 columns, its projection the diagonal's and their
+  // neighbours' (within the 2 voxels of margin): 22. A wide triangle
+  // keeps every column of its box.
+  const std::string bins = scratch("sliver.bins");
+  TrianglePartitioner partitioner(TileGrid{9, 6}, WorldTransform{}, BinBy::Column, bins, 1u << 20);
+  partitioner.add(std::vector<Triangle>{Triangle{{{0.5, 0.5, 3}, {511.5, 511.5, 500}, {511.5, 511.5 + 1e-9, 501}}}});
+  EXPECT_EQ(partitioner.finish().bins, 22u);
+  TrianglePartitioner wide(TileGrid{9, 6}, WorldTransform{}, BinBy::Column, bins, 1u << 20);
+  wide.add(std::vector<Triangle>{Triangle{{{0.5, 0.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}}, Triangle{{{511.5, 511.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}}});
+  EXPECT_EQ(wide.finish().bins, 64u);
+  std::filesystem::remove(bins);
+}
+
 TEST(Build, MemoryBudgetHasAFloorAndACeiling) {
   EXPECT_EQ(parseMemoryBudget("64M", "--memory"), kMinimumMemoryBudget);
   try {

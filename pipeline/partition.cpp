@@ -41,6 +41,33 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
   return true;
 }
 
+// Solid fill: whether the triangle's xy projection may meet the square
+// [x0, x1] x [y0, y1] (voxel units, already widened like cellRangeOf's
+// range). No ray of a column whose square it misses crosses it, so the
+// column needs none of it (a sliver's bounding box meets T^2 columns, its
+// projection about 3T). The separating axes are the projected edges',
+// with a tolerance far above their rounding: a column kept by mistake costs
+// time, never a voxel. The bounding box's axes were tested by cellRangeOf.
+bool projectionMayMeetSquare(const double u[3][2], double x0, double x1, double y0, double y1) {
+  double magnitude = std::max({std::abs(x0), std::abs(x1), std::abs(y0), std::abs(y1)});
+  for (int i = 0; i < 3; ++i) magnitude = std::max({magnitude, std::abs(u[i][0]), std::abs(u[i][1])});
+  for (int i = 0; i < 3; ++i) {
+    const double* a = u[i];
+    const double* b = u[(i + 1) % 3];
+    const double* c = u[(i + 2) % 3];
+    const double ex = b[0] - a[0], ey = b[1] - a[1];
+    // f(p) = ex (p_y - a_y) - ey (p_x - a_x): 0 on the edge's line; the
+    // triangle's values are 0, 0 and f(c).
+    auto f = [&](double x, double y) { return ex * (y - a[1]) - ey * (x - a[0]); };
+    const double fc = f(c[0], c[1]);
+    const double corners[4] = {f(x0, y0), f(x0, y1), f(x1, y0), f(x1, y1)};
+    const double lo = *std::min_element(corners, corners + 4), hi = *std::max_element(corners, corners + 4);
+    const double tolerance = 1e-9 * (std::abs(ex) + std::abs(ey)) * (magnitude + 1);
+    if (hi < std::min(0.0, fc) - tolerance || lo > std::max(0.0, fc) + tolerance) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
@@ -60,9 +87,15 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
     if (!cellRangeOf(t, transform_, gridSize, lo, hi)) continue;
     for (int a = 0; a < 3; ++a) lo[a] >>= k, hi[a] >>= k;
     if (by_ == BinBy::Column) lo[2] = hi[2] = 0;
+    double u[3][2];  // the projection in voxel units, by cellRangeOf's division
+    for (int i = 0; i < 3; ++i)
+      for (int a = 0; a < 2; ++a) u[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
     for (int64_t tx = lo[0]; tx <= hi[0]; ++tx)
       for (int64_t ty = lo[1]; ty <= hi[1]; ++ty)
         for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
+          if (by_ == BinBy::Column && (lo[0] < hi[0] || lo[1] < hi[1]) &&
+              !projectionMayMeetSquare(u, double(tx << k) - 2, double((tx + 1) << k) + 2, double(ty << k) - 2, double((ty + 1) << k) + 2))
+            continue;
           const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
                                                     : grid_.tileIndex(tx, ty, tz);
           if (buffer_.size() == buffer_.capacity() && !grow()) flush();
