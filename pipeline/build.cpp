@@ -514,6 +514,30 @@ const std::vector<std::string>* lastEntry(const Journal& journal, const std::str
   return nullptr;
 }
 
+// --max-voxels, up front: a closed unit cube meets a plane in at most
+// sqrt(2) (its largest section), so the voxels a triangle touches in
+// conservative (and exact) mode are at least its area in voxel units over
+// sqrt(2): a sound bound for one triangle. The sum over triangles is none
+// (overlapping ones share voxels), so only a triangle alone over the limit
+// is refused here; the tiles are checked as they are built.
+void refuseTrianglesOverTheVoxelLimit(const std::vector<Triangle>& batch, const WorldTransform& transform, uint64_t maxVoxels,
+                                      const std::string& file) {
+  for (const Triangle& t : batch) {
+    double u[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int a = 0; a < 3; ++a) u[i][a] = (t.v[i][a] - transform.origin[a]) / transform.voxelSize;
+    const double e1[3] = {u[1][0] - u[0][0], u[1][1] - u[0][1], u[1][2] - u[0][2]};
+    const double e2[3] = {u[2][0] - u[0][0], u[2][1] - u[0][1], u[2][2] - u[0][2]};
+    const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+    const double area = 0.5 * std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double atLeast = std::floor(area / std::sqrt(2.0) * (1 - 1e-9));  // below the rounding, never above the truth
+    if (atLeast > double(maxVoxels))
+      throw Error(ErrorKind::Limit, "the build would exceed its limit of " + std::to_string(maxVoxels) + " voxels: a triangle of " + file +
+                                        " alone touches at least " + std::to_string(uint64_t(atLeast)) + " voxels (its area is " +
+                                        std::to_string(uint64_t(area)) + " square voxels; give a larger --max-voxels or a smaller depth)");
+  }
+}
+
 // Stage 2: the triangles into bins, unless the bins are there and match
 // the journal (every extent is checked before a tile trusts it).
 std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::vector<const InputFile*>& goodInputs, BuildReport& report) {
@@ -542,6 +566,8 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c, const std::v
   for (const InputFile* input : goodInputs) {
     auto stream = openTriangleStream(*input, c.read);
     while (stream->next(batch, kBatchTriangles) > 0) {
+      if (c.options.maxVoxels > 0 && c.fill == Fill::Surface && (c.mode == VoxelMode::Conservative || c.mode == VoxelMode::Exact))
+        refuseTrianglesOverTheVoxelLimit(batch, c.transform, c.options.maxVoxels, input->path());
       partitioner.add(batch);
       c.progress.advance(batch.size());
       c.progress.addTriangles(batch.size());

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The limits on one build (docs/robustness.md, "Limits on a build"): past
 # --max-voxels or --max-disk the build stops at the next check with exit 7
-# and says which limit, where and by how much; its finished tiles stay, and
+# (or, up front, a triangle alone over --max-voxels) and says which limit,
+# where and by how much; its finished tiles stay, and
 # the same command with a larger limit continues and writes the bytes of a
 # build without limits. Too little free space (a figure the test injects:
 # SVODAG_TEST_FREE_BYTES) is refused before the write, exit 5.
@@ -40,6 +41,17 @@ cmp -s "$dir/out.svdag" "$dir/reference.svdag" || fail "the continued build diff
 "$svodag" "${args[@]}" -o "$dir/again.svdag" --work "$dir/again.work" --max-voxels 1000 2>/dev/null || true
 expect 7 "svodag: error: the build exceeded its limit of 10 voxels before building the tiles (3219 voxels in its finished tiles; they are kept: run it again with a larger --max-voxels to continue)" \
   "$svodag" "${args[@]}" -o "$dir/again.svdag" --work "$dir/again.work" --max-voxels 10
+
+# One triangle of area 32768 square voxels touches at least 32768 / sqrt(2)
+# voxels: refused while partitioning, before any tile.
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$dir/big.obj"
+expect 7 "svodag: error: the build would exceed its limit of 1000 voxels: a triangle of $dir/big.obj alone touches at least 23170 voxels (its area is 32768 square voxels; give a larger --max-voxels or a smaller depth)" \
+  "$svodag" build "$dir/big.obj" --depth 8 --progress none -o "$dir/big.svdag" --max-voxels 1000
+grep -q '^partition ' "$dir/big.svdag.work/journal" && fail "the triangle over the limit was partitioned"
+# ... and that figure is a lower bound: the build has more.
+"$svodag" build "$dir/big.obj" --depth 8 --progress none -o "$dir/big.svdag" 2>"$dir/err"
+voxels=$(sed -n 's/.* -> \([0-9]*\) voxels .*/\1/p' "$dir/err")
+[ "$voxels" -ge 23170 ] || fail "the triangle has $voxels voxels, fewer than its lower bound"
 
 # --- disk: refused before the bins, before the merge, at a tile ---------------
 expect 7 "svodag: error: the build exceeded its limit of 1000 bytes in its work directory before partitioning the triangles (it holds 0 bytes and needs about 9192640 more; its finished work is kept: run it again with a larger --max-disk to continue)" \
