@@ -72,4 +72,7 @@ expect 7 "svodag: error: the build exceeded its limit of 8500000 bytes in its wo
 SVODAG_TEST_FREE_BYTES=1000 expect 5 "svodag: error: 1000 bytes left on the file system of $dir/free.svdag.work, the build needs about 9192640 more for partitioning the triangles (nothing finished was lost; free some space and run the same command again)" \
   "$svodag" "${args[@]}" -o "$dir/free.svdag"
 [ -e "$dir/free.svdag" ] && fail "an output exists after a refusal for space"
+# With the bins there (tile.work, above), the tiles need room for one more tile (at least 1 MiB).
+SVODAG_TEST_FREE_BYTES=1000 expect 5 "svodag: error: 1000 bytes left on the file system of $dir/tile.work, the build needs about 1048576 more for building the tiles (nothing finished was lost; free some space and run the same command again)" \
+  "$svodag" "${args[@]}" -o "$dir/tile.svdag" --work "$dir/tile.work"
 echo "limits_test: ok"
