@@ -42,10 +42,17 @@ BrickMap::BrickMap(int depth) : depth_(depth) {
   buckets_.resize(size_t{1} << bucketBits);
 }
 
+void BrickMap::setLimit(size_t bricks) {
+  limit_ = bricks;
+  nextCompaction_ = std::min(nextCompaction_, std::max<size_t>(bricks, 1));
+}
+
 void BrickMap::evict(const Brick& brick) {
   buckets_[brick.key >> bucketShift_].push_back(brick);
   if (++logged_ >= nextCompaction_) {
     compact();
+    if (logged_ > limit_)
+      throw MemoryShareExceeded("more than " + std::to_string(limit_) + " bricks of 4^3 voxels");
     nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
   }
 }

@@ -14,10 +14,18 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/error.h"
 #include "core/morton.h"
 #include "core/voxel_set.h"
 
 namespace svodag {
+
+// A stage's voxels outgrew the memory it was given (BrickMap::setLimit,
+// Voxelizer::setMemoryLimit): the caller names the tile and the budget.
+class MemoryShareExceeded : public Error {
+ public:
+  explicit MemoryShareExceeded(const std::string& what) : Error(ErrorKind::Usage, what) {}
+};
 
 // Sorts bricks whose keys agree above the low `bits` bits, in passes of at
 // most 11 bits, least significant first; `scratch` is resized to match.
@@ -43,6 +51,11 @@ class BrickMap {
     line.mask |= uint64_t{1} << brickBitOfVoxel(key);
   }
 
+  // At most this many distinct bricks: more throws MemoryShareExceeded at
+  // the next compaction, which the limit brings forward, so the buckets
+  // never hold more than about twice the limit.
+  void setLimit(size_t bricks);
+
   // The bricks in canonical (sorted) order; the map is left empty.
   std::vector<Brick> takeSorted();
 
@@ -66,6 +79,7 @@ class BrickMap {
   std::vector<std::vector<Brick>> buckets_;
   size_t logged_ = 0;  // bricks in all buckets
   size_t nextCompaction_ = size_t{1} << 22;
+  size_t limit_ = SIZE_MAX;
 };
 
 }  // namespace svodag

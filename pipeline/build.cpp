@@ -9,6 +9,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -188,12 +189,23 @@ std::string buildMetadata(const BuildOptions& options, const std::vector<SourceF
   return meta.dump();
 }
 
+// --depth or --voxel-size, and a voxel size that is a size: NaN, negative or
+// infinite is named as given, not passed on as "no voxel size".
+void checkGridChoice(const BuildOptions& options) {
+  if (options.voxelSize != 0.0 && !(options.voxelSize > 0 && std::isfinite(options.voxelSize))) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", options.voxelSize);
+    throw Error(ErrorKind::Usage, std::string("--voxel-size ") + text + ": must be a positive finite number");
+  }
+  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+}
+
 }  // namespace
 
 BuildReport buildInMemory(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
-  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+  checkGridChoice(options);
 
   // Parameters first: a typo must not cost a pass over the inputs.
   const VoxelMode mode = parseMode(options.mode);
@@ -610,11 +622,25 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   std::mutex finishedLock;
   VoxelizeStats totals;
   report.tileThreads = std::min(tileThreads(c.grid.tileDepth, c.budget, c.threads, c.fill == Fill::Solid), int(std::max<size_t>(1, todo.size())));
+  // Each tile in flight gets its share of the half of the budget the tiles
+  // have: a tile whose voxels need more (a few triangles across a deep grid)
+  // is refused with the figures instead of taking the machine's memory.
+  const uint64_t tileShare = uint64_t(double(c.budget) * 0.5 / report.tileThreads);
+  auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
   onThreads(report.tileThreads, [&](int) {
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
         const uint64_t tile = todo[i];
-        const TileOutcome outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile));
+        TileOutcome outcome;
+        try {
+          outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile), tileShare);
+        } catch (const MemoryShareExceeded& e) {
+          const uint64_t edge = uint64_t{1} << c.grid.tileDepth;
+          throw Error(ErrorKind::Usage, c.sceneName + ": tile " + std::to_string(tile) + " (" + std::to_string(edge) + "^3 voxels) needs " +
+                                            e.what() + ", more than its " + mib(tileShare) + " of the " + mib(c.budget) + " --memory on " +
+                                            std::to_string(report.tileThreads) + " thread" + (report.tileThreads > 1 ? "s" : "") +
+                                            ": give more --memory or a smaller --depth (finished tiles are kept)");
+        }
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
         const bool countRays = c.binBy == BinBy::Tile || c.grid.tileCoord(tile).z == 0;
@@ -722,7 +748,7 @@ void writeStage(const BuildContext& c, const MergedDag& merged, const std::vecto
 BuildReport build(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
-  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+  checkGridChoice(options);
   if (options.output.empty() && !options.planOnly) throw Error(ErrorKind::Usage, "build: no output file");
   if (options.planOnly && options.workDir.empty()) throw Error(ErrorKind::Usage, "plan: give --work (the shared directory the tile jobs use)");
   const VoxelMode mode = parseMode(options.mode);

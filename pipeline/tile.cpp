@@ -10,8 +10,10 @@
 namespace svodag {
 
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
-                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path) {
+                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path,
+                      uint64_t memoryShare) {
   Voxelizer voxelizer(transform, grid.depth, mode, fill);
+  if (memoryShare > 0) voxelizer.setMemoryLimit(memoryShare);
   const auto first = grid.firstCell(tile);
   voxelizer.setWindow(first, grid.lastCell(tile));
   bins.read(bin, [&](std::span<const Triangle> triangles) { voxelizer.add(triangles); });

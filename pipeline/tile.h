@@ -22,7 +22,10 @@ struct TileOutcome {
   VoxelizeStats voxelize;
 };
 
+// memoryShare (0: none): the bytes this tile's voxels may take; a tile that
+// needs more throws MemoryShareExceeded before it takes them.
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
-                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path);
+                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path,
+                      uint64_t memoryShare = 0);
 
 }  // namespace svodag

@@ -81,10 +81,16 @@ int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string&
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, bounds.max[a] - bounds.min[a]);
   const double cells = extent / voxelSize;
+  char size[32], count[32];
+  std::snprintf(size, sizeof size, "%.17g", voxelSize);
+  std::snprintf(count, sizeof count, "%.3g", cells);
   for (int depth = kMinDepth; depth <= kMaxDepth; ++depth)
-    if (cells <= double(uint64_t{1} << depth)) return depth;
-  throw Error(ErrorKind::Usage, name + ": --voxel-size " + std::to_string(voxelSize) + " needs more than 2^" +
-                                    std::to_string(kMaxDepth) + " voxels per axis");
+    if (cells <= double(uint64_t{1} << depth)) {
+      checkVoxelPrecision(bounds, voxelSize, name);  // as fitGrid does for --depth
+      return depth;
+    }
+  throw Error(ErrorKind::Usage, name + ": --voxel-size " + size + " needs more than 2^" + std::to_string(kMaxDepth) + " voxels per axis (" +
+                                    count + " along the longest extent)");
 }
 
 namespace {
@@ -628,6 +634,11 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   stats_.candidatePairs += candidates;
 }
 
+bool Voxelizer::cellsAlongCMeetWindow(double cLo, double cHi, double normalC, int c) const {
+  const int sign = normalC > 0 ? 1 : -1;
+  return cellOfHeight(cHi, sign, gridSize_) >= window_.lo[c] && cellOfHeight(cLo, sign, gridSize_) <= window_.hi[c];
+}
+
 void Voxelizer::thin(const Vec3 v[3]) {
   const CellRange range = intersect(touchedCells(v, gridSize_), window_);
   if (range.empty()) return;
@@ -648,6 +659,10 @@ void Voxelizer::thin(const Vec3 v[3]) {
     wLo = std::min(wLo, v[i][a] - v[i][b]), wHi = std::max(wHi, v[i][a] - v[i][b]);
   }
   const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
+  // Heights are clamped to [cLo, cHi] and cellOfHeight is monotone: when
+  // those cells miss the window, so does every column (a face on the grid's
+  // floor whose cell lies behind it, outside), and the columns are not walked.
+  if (!cellsAlongCMeetWindow(cLo, cHi, n[c], c)) return;
   const double planeOffset = dot(n, v[0]);
   int64_t cell[3];
   for (int64_t pa = range.lo[a]; pa <= range.hi[a]; ++pa) {
@@ -681,6 +696,7 @@ void Voxelizer::sample(const Vec3 v[3]) {
       d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]);
     }
     const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
+    if (!cellsAlongCMeetWindow(cLo, cHi, n[c], c)) continue;  // as in thin
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
     const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
     const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
@@ -733,6 +749,8 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
       // The exact orientation may be non-zero where the computed n[2] is 0:
       // keep the height within the triangle, and finite.
       const double z = (planeOffset - n[0] * cx - n[1] * cy) / n[2];
+      if (crossings_.size() >= crossingLimit_)
+        throw MemoryShareExceeded("more than " + std::to_string(crossingLimit_) + " ray crossings of solid fill");
       crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), std::isfinite(z) ? std::clamp(z, zLo, zHi) : 0.5 * (zLo + zHi)});
       ++stats_.crossings;
     }
@@ -762,6 +780,13 @@ void Voxelizer::fillSolid() {
   }
   crossings_.clear();
   crossings_.shrink_to_fit();
+}
+
+void Voxelizer::setMemoryLimit(uint64_t bytes) {
+  // A brick takes about 64 bytes from the map to the DAG (kBytesPerSolidBrick
+  // in build.cpp); a crossing 16, twice while its vector grows.
+  bricks_.setLimit(size_t(bytes / 64));
+  crossingLimit_ = size_t(bytes / 32);
 }
 
 void Voxelizer::setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi) {

@@ -69,6 +69,11 @@ class Voxelizer {
   // crossings of the window's rays at every height.
   void setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi);
 
+  // A bound on the bytes this voxelizer's voxels and solid fill's ray
+  // crossings may take; beyond it add or finish throws MemoryShareExceeded
+  // (a few triangles across a deep grid set more voxels than any budget).
+  void setMemoryLimit(uint64_t bytes);
+
   // Triangles in world coordinates.
   void add(std::span<const Triangle> triangles);
   // One triangle already in voxel units.
@@ -84,6 +89,8 @@ class Voxelizer {
  private:
   void conservative(const Vec3 v[3], bool exactOnly);
   void thin(const Vec3 v[3]);
+  // Whether heights in [cLo, cHi] along axis c fall in cells of the window.
+  bool cellsAlongCMeetWindow(double cLo, double cHi, double normalC, int c) const;
   void sample(const Vec3 v[3]);
   void collectCrossings(const Vec3 v[3]);
   void fillSolid();
@@ -100,6 +107,7 @@ class Voxelizer {
     double z;
   };
   std::vector<Crossing> crossings_;
+  size_t crossingLimit_ = SIZE_MAX;
   VoxelizeStats stats_;
 };
 

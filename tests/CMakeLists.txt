@@ -32,6 +32,8 @@ gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME cli_attack
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_attack_test.sh $<TARGET_FILE:svodag>)
 add_test(NAME cluster_steps
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_end_to_end

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Hostile command lines and meshes tiny in bytes but huge in voxels: each is
+# refused at once, naming the value or the figures, never run without bound.
+#   tests/cli_attack_test.sh SVODAG_BINARY
+set -euo pipefail
+svodag=$1
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "cli_attack_test: FAIL: $*" >&2; exit 1; }
+
+# expect CODE PATTERN ARGS...: svodag exits CODE and its stderr matches PATTERN.
+# The timeout only turns a hang (the defect) into a failure; every case ends in
+# well under a second.
+expect() {
+  local want=$1 pattern=$2 code=0
+  shift 2
+  timeout 120 "$svodag" "$@" 2>"$work/err" >/dev/null || code=$?
+  [ "$code" -eq "$want" ] || fail "svodag $*: exit $code, want $want: $(head -c 600 "$work/err")"
+  grep -Eq -- "$pattern" "$work/err" || fail "svodag $*: the message does not match '$pattern': $(head -c 600 "$work/err")"
+}
+
+cat >"$work/cube.obj" <<'OBJ'
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 0 0 1
+v 1 0 1
+v 1 1 1
+v 0 1 1
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 2 3 7
+f 2 7 6
+f 3 4 8
+f 3 8 7
+f 4 1 5
+f 4 5 8
+OBJ
+# One triangle on the grid's floor, its normal up (+z).
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$work/floor.obj"
+
+# A closed cube filling a grid of 2^21: tiles of 2^14 voxels are full, 2^36
+# bricks each. Refused at the first tile that outgrows its share of --memory.
+expect 2 "cube.obj: tile 0 \(16384\^3 voxels\) needs more than [0-9]+ ray crossings of solid fill, more than its 32 MiB of the 64 MiB --memory on 1 thread" \
+  build "$work/cube.obj" -o "$work/solid.svdag" --depth 21 --fill solid --memory 64M --threads 2
+[ ! -e "$work/solid.svdag" ] || fail "a refused build wrote its output"
+# Its scan is finished work: the work directory stays for a rerun with more memory.
+[ -d "$work/solid.svdag.work" ] || fail "the refused build's work directory is gone"
+# One triangle over half the floor: 2^40 voxels.
+expect 2 "floor.obj: tile 0 \(32768\^3 voxels\) needs more than 524288 bricks of 4\^3 voxels, more than its 32 MiB of the 64 MiB --memory" \
+  build "$work/floor.obj" -o "$work/floor.svdag" --depth 21 --memory 64M --threads 2
+# thin and sample put that face's voxels behind it, below the grid: nothing
+# to set, and its 2^40 columns are not walked to find that out.
+for mode in thin sample; do
+  expect 3 "floor.obj: no voxels" build "$work/floor.obj" -o "$work/$mode.svdag" --depth 21 --mode $mode --memory 64M
+done
+
+# --voxel-size that is not a size: named as given (not "--depth 0").
+for size in -1 nan -inf; do
+  expect 2 "^svodag: error: --voxel-size $size: must be a positive finite number" build "$work/cube.obj" -o "$work/v.svdag" --voxel-size $size
+done
+# Too fine: the value and the count it needs, not a rounded "0.000000".
+expect 2 "--voxel-size 1.0000000000000001e-09 needs more than 2\^21 voxels per axis \(1e\+09 along the longest extent\)" \
+  build "$work/cube.obj" -o "$work/v.svdag" --voxel-size 1e-9
+# --voxel-size finer than the doubles at the mesh's coordinates is refused
+# as --depth is (here 1000 against a spacing of 16384 near 1e20).
+printf 'v 1e20 0 0\nv 1.0000000000001e20 0 0\nv 1e20 1e5 1e5\nf 1 2 3\n' >"$work/far.obj"
+expect 3 "far.obj: the voxel size 1000 is finer than the spacing of doubles" build "$work/far.obj" -o "$work/far.svdag" --voxel-size 1000
+expect 3 "far.obj: the voxel size 1000 is finer than the spacing of doubles" plan "$work/far.obj" --work "$work/far.plan" --voxel-size 1000
+
+echo "cli_attack_test: ok"
