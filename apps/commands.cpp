@@ -74,7 +74,14 @@ int reportFailure() {
   }
 }
 
+void refuseDirectory(const std::string& path) {
+  // Found before the work, not by the rename at its end.
+  if (std::filesystem::is_directory(path))
+    throw Error(ErrorKind::Usage, path + ": is a directory; give the path of the file to write");
+}
+
 void refuseToReplace(const std::string& path, bool force) {
+  refuseDirectory(path);
   if (!force && std::filesystem::exists(path))
     throw Error(ErrorKind::Usage, path + ": exists already; give --force to replace it");
 }

@@ -45,6 +45,9 @@ std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv);
 // of its class (docs/cli.md).
 int reportFailure();
 
+// An output path that is a directory is refused, --force or not; an
+// existing file is refused unless `force`.
+void refuseDirectory(const std::string& path);
 void refuseToReplace(const std::string& path, bool force);
 
 // `name` beside the running executable: they are built and installed together.

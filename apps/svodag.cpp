@@ -74,6 +74,7 @@ int runBuild(const BuildOptions& build) {
   // An interrupted build has no output yet (it is written atomically), so
   // its rerun gets past this; one killed after the rename, before it
   // cleaned up, finds its output finished.
+  refuseDirectory(build.output);
   if (!build.force && std::filesystem::exists(build.output)) {
     if (const std::optional<BuildReport> r = finishWrittenBuild(build)) {
       for (const std::string& skipped : r->skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
@@ -220,7 +221,7 @@ int main(int argc, char** argv) {
       const BuildReport r = buildShard(shard);
       std::fprintf(stderr, "%s: shard %d/%d: %llu tiles built (%llu of the plan's tiles were there already), %llu voxels in this shard's tiles, %.2f s\n", shard.workDir.c_str(),
                    shard.shard, shard.shards, static_cast<unsigned long long>(r.tilesBuilt),
-                   static_cast<unsigned long long>(r.tilesReused), static_cast<unsigned long long>(r.voxels), r.seconds);
+                   static_cast<unsigned long long>(r.tileJobsReused), static_cast<unsigned long long>(r.voxels), r.seconds);
       return 0;
     }
     if (*mergeCmd) {

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cmath>
@@ -377,6 +378,15 @@ void checkUnchanged(const std::vector<InputFile>& inputs, const WorkDir& work) {
                                         " is kept (give --force to build the file as it is now)");
 }
 
+// A folder the output cannot be written in is found before the work, not
+// by the write at its end. A folder that does not exist yet is made with
+// the default work directory, as before.
+void checkOutputFolderWritable(const std::string& output) {
+  const std::string folder = std::filesystem::path(output).parent_path().string();
+  if (::access(folder.empty() ? "." : folder.c_str(), W_OK | X_OK) != 0 && errno != ENOENT)
+    throwIoError(folder.empty() ? "." : folder, "cannot write " + output + " in it", errno);
+}
+
 // --work, or by default OUTPUT.work beside the output.
 std::string workRootOf(const BuildOptions& options) { return options.workDir.empty() ? options.output + ".work" : options.workDir; }
 
@@ -610,6 +620,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   }
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
+  report.tileJobsReused = reused;
   std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
   for (uint64_t tile : todo) bySize.push_back({bins.triangles(binOf(tile)), tile});
   std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
@@ -760,6 +771,7 @@ BuildReport build(const BuildOptions& options) {
   // pass (checksum, scan, partition), so that all of them read one file; a
   // FIFO, a device or a missing file fails here, before any work directory.
   checkOpenFileLimit(threads, options.inputs.size());
+  if (!options.planOnly) checkOutputFolderWritable(options.output);
   std::vector<InputFile> inputs;
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
   ReadOptions read;
@@ -1065,7 +1077,8 @@ BuildReport buildShard(const ShardOptions& s) {
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   progress.finish(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
-                                 {"tiles_built", p.report.tilesBuilt}, {"voxels", p.report.voxels}}
+                                 {"tiles_built", p.report.tilesBuilt},
+                                 {"tiles_reused", p.report.tileJobsReused}, {"voxels", p.report.voxels}}
                       .dump());
   return p.report;
 }
@@ -1073,6 +1086,7 @@ BuildReport buildShard(const ShardOptions& s) {
 BuildReport mergePlanned(const MergePlanOptions& m) {
   const auto start = std::chrono::steady_clock::now();
   if (m.output.empty()) throw Error(ErrorKind::Usage, "merge: no output file");
+  checkOutputFolderWritable(m.output);
   PlannedWork p = openPlanned(m.workDir, WorkDir::Lock::Exclusive, "");
   const fs::path outputPath(m.output);
   removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");

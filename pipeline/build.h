@@ -69,6 +69,7 @@ struct BuildReport {
   uint64_t tiles = 0;          // non-empty tiles
   uint64_t tilesReused = 0;    // of `tiles`, those found finished in the work directory
   uint64_t tilesBuilt = 0;     // built by this run (empty ones included)
+  uint64_t tileJobsReused = 0; // found finished by this run, empty ones included, as tilesBuilt counts
   int tileDepth = 0;
   int tileThreads = 0;         // tiles built at once
   uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)

@@ -73,4 +73,36 @@ printf 'v 1e20 0 0\nv 1.0000000000001e20 0 0\nv 1e20 1e5 1e5\nf 1 2 3\n' >"$work
 expect 3 "far.obj: the voxel size 1000 is finer than the spacing of doubles" build "$work/far.obj" -o "$work/far.svdag" --voxel-size 1000
 expect 3 "far.obj: the voxel size 1000 is finer than the spacing of doubles" plan "$work/far.obj" --work "$work/far.plan" --voxel-size 1000
 
+# An output that is a directory is refused before the build, --force or not
+# (it used to be found by the rename, after the whole build).
+mkdir "$work/out.svdag"
+expect 2 "out.svdag: is a directory; give the path of the file to write" build "$work/cube.obj" -o "$work/out.svdag" --depth 5 --force
+expect 2 "out.svdag: is a directory" convert "$work/cube.obj" -o "$work/out.svdag" --force
+[ ! -e "$work/out.svdag.work" ] || fail "the refused directory output left a work directory"
+
+# An output folder the build cannot write in is refused before the scan (it
+# used to fail at the write, after every tile). Root ignores modes: the
+# case runs as nobody where it can.
+mkdir -p "$work/ro" "$work/w"
+chmod 555 "$work/ro"
+chmod 755 "$work"
+chmod 777 "$work/w"
+as=()
+[ "$(id -u)" -eq 0 ] && command -v setpriv >/dev/null && as=(setpriv --reuid=65534 --regid=65534 --clear-groups)
+if [ "$(id -u)" -ne 0 ] || [ ${#as[@]} -gt 0 ]; then
+  code=0
+  timeout 120 "${as[@]}" "$svodag" build "$work/cube.obj" -o "$work/ro/x.svdag" --depth 6 --work "$work/w/work" 2>"$work/err" || code=$?
+  [ $code -eq 5 ] && grep -q "ro: cannot write $work/ro/x.svdag in it: Permission denied" "$work/err" ||
+    fail "read-only output folder: exit $code, $(cat "$work/err")"
+  [ ! -s "$work/w/work/journal" ] || fail "the refused build did work first: $(cat "$work/w/work/journal")"
+fi
+
+# A shard run again counts what it finds as it counted what it built (the
+# plan's jobs, empty tiles included): 256 built, then 256 there already.
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 1\nf 1 2 3\n' >"$work/tri.obj"
+timeout 120 "$svodag" plan "$work/tri.obj" --work "$work/plan" --depth 8 --tile-depth 5 >"$work/out" || fail "plan"
+grep -qx "512 tile jobs" "$work/out" || fail "plan: $(cat "$work/out")"
+expect 0 "shard 0/2: 256 tiles built \(0 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
+expect 0 "shard 0/2: 0 tiles built \(256 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
+
 echo "cli_attack_test: ok"
