@@ -387,6 +387,15 @@ void checkOutputFolderWritable(const std::string& output) {
     throwIoError(folder.empty() ? "." : folder, "cannot write " + output + " in it", errno);
 }
 
+// What is wrong with tiles of depth `tileDepth` in a grid of `depth`; ""
+// when nothing is. A build checks --tile-depth, a shard or merge the plan's.
+std::string tileDepthProblem(int tileDepth, int depth) {
+  if (tileDepth < kMinDepth || tileDepth > depth)
+    return "must lie in [" + std::to_string(kMinDepth) + ", " + std::to_string(depth) + "] (the grid's depth)";
+  if (depth - tileDepth > 7) return "too many tiles; give at least " + std::to_string(depth - 7);
+  return "";
+}
+
 // --work, or by default OUTPUT.work beside the output.
 std::string workRootOf(const BuildOptions& options) { return options.workDir.empty() ? options.output + ".work" : options.workDir; }
 
@@ -850,11 +859,9 @@ BuildReport build(const BuildOptions& options) {
 
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
   if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid);
-  if (tileDepth < kMinDepth || tileDepth > depth)
-    throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": must lie in [" + std::to_string(kMinDepth) + ", " +
-                                      std::to_string(depth) + "] (the grid's depth)");
+  if (const std::string problem = tileDepthProblem(tileDepth, depth); !problem.empty())
+    throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": " + problem);
   const TileGrid grid{depth, tileDepth};
-  if (grid.tileLevels() > 7) throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": too many tiles; give at least " + std::to_string(depth - 7));
   const std::string manifest = manifestFor(tileDepth);
   if (const std::string differences = before.empty() ? "" : manifestDifferences(before, manifest); !differences.empty()) {
     if (!options.force)
@@ -1037,7 +1044,19 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const st
   p.report.skippedTriangles = journalCount((*scan)[2], p.work->journal());
   const std::string sceneName = o.inputs.size() == 1 ? o.inputs[0] : "the input meshes";
   p.depth = o.depth;
+  // A manifest edited by hand must not reach the voxelizer (exit 70) or the
+  // octree with a grid the plan did not make.
+  const bool byDepth = o.voxelSize == 0.0 && o.depth >= kMinDepth && o.depth <= kMaxDepth;
+  const bool bySize = o.depth == 0 && o.voxelSize > 0 && std::isfinite(o.voxelSize);
+  if (!byDepth && !bySize) {
+    char size[32];
+    std::snprintf(size, sizeof size, "%g", o.voxelSize);
+    throw Error(ErrorKind::Format, p.work->manifest() + ": parameters depth " + std::to_string(o.depth) + ", voxel_size " + size +
+                                       ": not a grid svodag plans (run svodag plan again)");
+  }
   p.transform = sceneGrid(bounds, o, sceneName, p.depth);
+  if (const std::string problem = tileDepthProblem(o.tileDepth, p.depth); !problem.empty())
+    throw Error(ErrorKind::Format, p.work->manifest() + ": tile_depth " + std::to_string(o.tileDepth) + ": " + problem + " (run svodag plan again)");
   p.grid = TileGrid{p.depth, o.tileDepth};
   p.report.depth = p.depth;
   p.report.tileDepth = o.tileDepth;

@@ -105,4 +105,18 @@ grep -qx "512 tile jobs" "$work/out" || fail "plan: $(cat "$work/out")"
 expect 0 "shard 0/2: 256 tiles built \(0 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
 expect 0 "shard 0/2: 0 tiles built \(256 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
 
+# A planned manifest edited by hand: a tile depth or grid the plan did not
+# make is a format error naming the manifest (it reached the voxelizer:
+# "voxelizer window outside the grid", exit 70).
+cp "$work/plan/manifest.json" "$work/manifest.good"
+for edit in 's/"tile_depth": 5/"tile_depth": 30/' 's/"tile_depth": 5/"tile_depth": -5/' 's/"depth": 8/"depth": 40/'; do
+  sed "$edit" "$work/manifest.good" >"$work/plan/manifest.json"
+  cmp -s "$work/plan/manifest.json" "$work/manifest.good" && fail "the edit $edit changed nothing"
+  expect 4 "plan/manifest.json: (tile_depth -?[0-9]+: must lie in \[3, 8\]|parameters depth 40, voxel_size 0: not a grid svodag plans)" tile --work "$work/plan" --shard 1/2
+  expect 4 "plan/manifest.json: (tile_depth|parameters depth)" merge --work "$work/plan" -o "$work/plan.svdag"
+done
+cp "$work/manifest.good" "$work/plan/manifest.json"
+expect 0 "shard 1/2: 256 tiles built" tile --work "$work/plan" --shard 1/2
+expect 0 "plan.svdag: 113 tiles -> " merge --work "$work/plan" -o "$work/plan.svdag"
+
 echo "cli_attack_test: ok"
