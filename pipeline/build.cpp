@@ -822,7 +822,13 @@ BuildReport build(const BuildOptions& options) {
   // its scan can be trusted, and its tile depth is kept unless one is given.
   const std::string before = readText(work.manifest());
   if (before.empty()) {
-    // No manifest: whatever else is there is not known to be this build's.
+    // No manifest: whatever else is there is not known to be this build's,
+    // and is cleared only when it is svodag's own debris.
+    if (const std::string foreign = work.foreignEntry(); !foreign.empty()) {
+      discardUnusedWork.discard = false;  // not ours to remove
+      throw Error(ErrorKind::Usage, work.root() + ": not a work directory of svodag (it holds " + foreign +
+                                        " and no manifest.json); give a new or empty --work directory");
+    }
     journal.clear();
     work.removeArtifacts();
   }

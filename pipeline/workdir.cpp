@@ -72,6 +72,29 @@ std::string WorkDir::level(int globalLevel) const {
   return root_ + name;
 }
 
+std::string WorkDir::foreignEntry() const {
+  // What each folder of a work directory holds; temporaries (NAME.tmp-HOST-PID) anywhere.
+  auto own = [](const std::string& folder, const std::string& name) {
+    if (name.find(".tmp-") != std::string::npos) return true;
+    if (folder.empty())
+      return name == "lock" || name == "journal" || name == "manifest.json" || name == "plan.json" || name == "bins" || name == "tiles" ||
+             name == "levels" || name.starts_with("journal.shard-") || name.starts_with("svodag-vertices-");
+    if (folder == "bins") return name.starts_with("triangles.bin");
+    if (folder == "tiles")
+      return name.size() == 16 + 6 && name.ends_with(".svdag") && name.find_first_not_of("0123456789abcdef") == 16;
+    return name.starts_with("level-") || name.ends_with(".scratch");  // levels
+  };
+  for (const std::string folder : {"", "bins", "tiles", "levels"}) {
+    std::error_code error;
+    const fs::path dir = folder.empty() ? fs::path(root_) : fs::path(root_) / folder;
+    for (const auto& entry : fs::directory_iterator(dir, error)) {
+      const std::string name = entry.path().filename().string();
+      if (!own(folder, name)) return (folder.empty() ? name : folder + "/" + name);
+    }
+  }
+  return "";
+}
+
 void WorkDir::removeArtifacts() const {
   for (const std::string& journal : shardJournals()) {
     std::error_code error;

@@ -35,6 +35,11 @@ class WorkDir {
   std::string tile(uint64_t index) const;
   std::string level(int globalLevel) const;
 
+  // The first entry svodag would not have made here ("" when none): a
+  // directory without a manifest is cleared only when it holds nothing else,
+  // so that --work naming a folder of the user's deletes none of its files.
+  std::string foreignEntry() const;
+
   // Removes the bins, tiles and merged levels; the manifest and journal stay.
   void removeArtifacts() const;
   // Empties levels/: merged levels and scratch files are never reused.

@@ -119,4 +119,26 @@ cp "$work/manifest.good" "$work/plan/manifest.json"
 expect 0 "shard 1/2: 256 tiles built" tile --work "$work/plan" --shard 1/2
 expect 0 "plan.svdag: 113 tiles -> " merge --work "$work/plan" -o "$work/plan.svdag"
 
+# --work naming a folder of the user's: without a manifest its bins/,
+# tiles/ and levels/ were emptied and its journal removed, files of any
+# name. Now it is refused unless it holds only what svodag makes.
+mkdir -p "$work/mine/tiles" "$work/mine2"
+echo precious >"$work/mine/tiles/notes.txt"
+echo precious >"$work/mine2/journal.txt"
+expect 2 "mine: not a work directory of svodag \(it holds tiles/notes.txt and no manifest.json\)" build "$work/tri.obj" -o "$work/mine.svdag" --depth 6 --work "$work/mine"
+expect 2 "mine2: not a work directory of svodag \(it holds journal.txt" plan "$work/tri.obj" --work "$work/mine2" --depth 6
+[ "$(cat "$work/mine/tiles/notes.txt" "$work/mine2/journal.txt")" = "$(printf 'precious\nprecious')" ] || fail "a refused --work lost the user's files"
+# The default work directory too, and the refusal leaves it as it was.
+mkdir -p "$work/d.svdag.work/levels"
+echo precious >"$work/d.svdag.work/levels/keep"
+expect 2 "d.svdag.work: not a work directory of svodag" build "$work/tri.obj" -o "$work/d.svdag" --depth 6
+[ -f "$work/d.svdag.work/levels/keep" ] || fail "the refused default work directory was removed"
+# svodag's own debris without a manifest (killed in the merge, manifest lost) is still cleared and rebuilt.
+code=0
+SVODAG_CRASH_AT=merge-level:1 "$svodag" build "$work/tri.obj" -o "$work/k.svdag" --depth 8 --tile-depth 5 --work "$work/k" 2>/dev/null || code=$?
+[ $code -eq 137 ] || fail "the crash point did not kill the build: exit $code"
+rm "$work/k/manifest.json"
+ls "$work/k/tiles" | grep -q '^0000000000000000.svdag$' || fail "the killed build left no tiles"
+expect 0 "k.svdag: 1 triangles -> 98941 voxels" build "$work/tri.obj" -o "$work/k.svdag" --depth 8 --tile-depth 5 --work "$work/k"
+
 echo "cli_attack_test: ok"
