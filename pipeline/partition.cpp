@@ -6,6 +6,7 @@
 #include <xxhash.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -41,6 +42,53 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
   return true;
 }
 
+// Whether the triangle (voxel units) can touch the box [lo, hi] (voxel
+// units) widened by
+// two cells: the separating-axis test (the box's three axes, the normal, the
+// nine edge-by-axis products), each with a margin far above its rounding.
+// A zero axis separates nothing and is skipped, so a zero-area triangle is
+// tested as its segment. A triangle whose bounding box spans many tiles
+// (a diagonal: 64^3 tiles for 64 it crosses) goes only to those it nears.
+bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo[3], const int64_t hi[3], bool columnsOnly) {
+  double centre[3], half[3];
+  for (int a = 0; a < 3; ++a) {
+    centre[a] = 0.5 * (double(lo[a]) + double(hi[a]));
+    half[a] = 0.5 * (double(hi[a]) - double(lo[a])) + 2;
+  }
+  auto separated = [&](const double axis[3]) {
+    if (axis[0] == 0 && axis[1] == 0 && axis[2] == 0) return false;
+    double tMin = INFINITY, tMax = -INFINITY, magnitude = 0;
+    for (const auto& p : v) {
+      const double t = axis[0] * (p[0] - centre[0]) + axis[1] * (p[1] - centre[1]) + axis[2] * (p[2] - centre[2]);
+      tMin = std::min(tMin, t), tMax = std::max(tMax, t);
+      for (int a = 0; a < 3; ++a) magnitude += std::abs(axis[a] * (p[a] - centre[a]));
+    }
+    const double radius = half[0] * std::abs(axis[0]) + half[1] * std::abs(axis[1]) + half[2] * std::abs(axis[2]);
+    const double slack = 1e-9 * (magnitude + radius);
+    return tMin > radius + slack || tMax < -radius - slack;
+  };
+  const double e[3][3] = {{v[1][0] - v[0][0], v[1][1] - v[0][1], v[1][2] - v[0][2]},
+                          {v[2][0] - v[1][0], v[2][1] - v[1][1], v[2][2] - v[1][2]},
+                          {v[0][0] - v[2][0], v[0][1] - v[2][1], v[0][2] - v[2][2]}};
+  if (columnsOnly) {
+    // Solid fill's bins are columns of tiles: the projection along z
+    // against the column's square (the edges' normals in the xy plane).
+    for (const auto& d : e) {
+      const double axis[3] = {-d[1], d[0], 0};
+      if (separated(axis)) return false;
+    }
+    return true;
+  }
+  const double normal[3] = {e[0][1] * e[1][2] - e[0][2] * e[1][1], e[0][2] * e[1][0] - e[0][0] * e[1][2], e[0][0] * e[1][1] - e[0][1] * e[1][0]};
+  if (separated(normal)) return false;
+  for (const auto& d : e) {
+    const double axes[3][3] = {{0, -d[2], d[1]}, {d[2], 0, -d[0]}, {-d[1], d[0], 0}};  // d x each box axis
+    for (const auto& axis : axes)
+      if (separated(axis)) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
@@ -60,9 +108,19 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
     if (!cellRangeOf(t, transform_, gridSize, lo, hi)) continue;
     for (int a = 0; a < 3; ++a) lo[a] >>= k, hi[a] >>= k;
     if (by_ == BinBy::Column) lo[2] = hi[2] = 0;
+    const bool oneBin = lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2];
+    std::array<std::array<double, 3>, 3> v{};
+    for (int i = 0; i < 3 && !oneBin; ++i)
+      for (int a = 0; a < 3; ++a) v[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
     for (int64_t tx = lo[0]; tx <= hi[0]; ++tx)
       for (int64_t ty = lo[1]; ty <= hi[1]; ++ty)
         for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
+          if (!oneBin) {
+            // The tile's closed cells span [t << k, (t + 1) << k] in voxel units.
+            const int64_t boxLo[3] = {tx << k, ty << k, by_ == BinBy::Column ? 0 : tz << k};
+            const int64_t boxHi[3] = {(tx + 1) << k, (ty + 1) << k, by_ == BinBy::Column ? gridSize : (tz + 1) << k};
+            if (!mayTouchBox(v, boxLo, boxHi, by_ == BinBy::Column)) continue;
+          }
           const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
                                                     : grid_.tileIndex(tx, ty, tz);
           if (buffer_.size() == buffer_.capacity() && !grow()) flush();

@@ -41,6 +41,7 @@ f 3 8 7
 f 4 1 5
 f 4 5 8
 OBJ
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 1\nf 1 2 3\n' >"$work/tri.obj"
 # One triangle on the grid's floor, its normal up (+z).
 printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$work/floor.obj"
 
@@ -98,12 +99,13 @@ if [ "$(id -u)" -ne 0 ] || [ ${#as[@]} -gt 0 ]; then
 fi
 
 # A shard run again counts what it finds as it counted what it built (the
-# plan's jobs, empty tiles included): 256 built, then 256 there already.
-printf 'v 0 0 0\nv 1 0 0\nv 0 1 1\nf 1 2 3\n' >"$work/tri.obj"
-timeout 120 "$svodag" plan "$work/tri.obj" --work "$work/plan" --depth 8 --tile-depth 5 >"$work/out" || fail "plan"
-grep -qx "512 tile jobs" "$work/out" || fail "plan: $(cat "$work/out")"
-expect 0 "shard 0/2: 256 tiles built \(0 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
-expect 0 "shard 0/2: 0 tiles built \(256 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
+# plan's jobs, empty tiles included): the small triangle comes within the
+# bins' margin of two tiles it sets no voxel in.
+printf 'v 0 0 0\nv 30.5 0 0\nv 0 30.5 0\nv 256 256 256\nv 255 256 256\nv 256 255 256\nf 1 2 3\nf 4 5 6\n' >"$work/two.obj"
+timeout 120 "$svodag" plan "$work/two.obj" --work "$work/plan" --depth 8 --tile-depth 5 >"$work/out" || fail "plan"
+grep -qx "4 tile jobs" "$work/out" || fail "plan: $(cat "$work/out")"
+expect 0 "shard 0/2: 2 tiles built \(0 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
+expect 0 "shard 0/2: 0 tiles built \(2 of the plan's tiles were there already\)" tile --work "$work/plan" --shard 0/2
 
 # A planned manifest edited by hand: a tile depth or grid the plan did not
 # make is a format error naming the manifest (it reached the voxelizer:
@@ -116,8 +118,8 @@ for edit in 's/"tile_depth": 5/"tile_depth": 30/' 's/"tile_depth": 5/"tile_depth
   expect 4 "plan/manifest.json: (tile_depth|parameters depth)" merge --work "$work/plan" -o "$work/plan.svdag"
 done
 cp "$work/manifest.good" "$work/plan/manifest.json"
-expect 0 "shard 1/2: 256 tiles built" tile --work "$work/plan" --shard 1/2
-expect 0 "plan.svdag: 113 tiles -> " merge --work "$work/plan" -o "$work/plan.svdag"
+expect 0 "shard 1/2: 2 tiles built" tile --work "$work/plan" --shard 1/2
+expect 0 "plan.svdag: 2 tiles -> 499 voxels" merge --work "$work/plan" -o "$work/plan.svdag"
 
 # --work naming a folder of the user's: without a manifest its bins/,
 # tiles/ and levels/ were emptied and its journal removed, files of any
@@ -135,10 +137,41 @@ expect 2 "d.svdag.work: not a work directory of svodag" build "$work/tri.obj" -o
 [ -f "$work/d.svdag.work/levels/keep" ] || fail "the refused default work directory was removed"
 # svodag's own debris without a manifest (killed in the merge, manifest lost) is still cleared and rebuilt.
 code=0
-SVODAG_CRASH_AT=merge-level:1 "$svodag" build "$work/tri.obj" -o "$work/k.svdag" --depth 8 --tile-depth 5 --work "$work/k" 2>/dev/null || code=$?
+{ SVODAG_CRASH_AT=merge-level:1 "$svodag" build "$work/tri.obj" -o "$work/k.svdag" --depth 8 --tile-depth 5 --work "$work/k" || code=$?; } 2>/dev/null
 [ $code -eq 137 ] || fail "the crash point did not kill the build: exit $code"
 rm "$work/k/manifest.json"
 ls "$work/k/tiles" | grep -q '^0000000000000000.svdag$' || fail "the killed build left no tiles"
 expect 0 "k.svdag: 1 triangles -> 98941 voxels" build "$work/tri.obj" -o "$work/k.svdag" --depth 8 --tile-depth 5 --work "$work/k"
+
+# A segment along the grid's diagonal crosses 64 of the 64^3 tiles its
+# bounding box covers: it is binned into the tiles it comes near (442 at
+# depth 18, tiles of 2^12), not all 262144 (82 s for its 1.8 M voxels; at
+# depth 21, without end).
+printf 'v 0 0 0\nv 1 1 1\nf 1 2 2\n' >"$work/segment.obj"
+timeout 120 "$svodag" plan "$work/segment.obj" --work "$work/segment" --depth 18 --tile-depth 12 >"$work/out" || fail "plan segment"
+grep -qx "442 tile jobs" "$work/out" || fail "the diagonal segment: $(cat "$work/out") (want 442)"
+# Binning by the triangle, not its box, keeps every voxel: tiles of 2^4
+# give the bytes of one tile, in every surface mode and solid fill.
+python3 - "$work/soup.obj" <<'PY'
+import random, sys
+random.seed(7)
+v, f = [], []
+for i in range(300):
+    for j in range(3):
+        v.append("v %r %r %r" % (random.uniform(0, 1), random.uniform(0, 1), random.uniform(0, 1)))
+    f.append("f %d %d %d" % (3 * i + 1, 3 * i + 2, 3 * i + 3))
+v += ["v 0 0 0", "v 1 1 0.5", "v 0.5 0 0.5", "v 0.5 1 0.5"]
+f += ["f 901 902 902", "f 903 904 904", "f 903 903 903"]  # segments and a point
+open(sys.argv[1], "w").write("\n".join(v + f) + "\n")
+PY
+for mode in conservative thin sample; do
+  "$svodag" build "$work/soup.obj" -o "$work/whole-$mode.svdag" --depth 7 --tile-depth 7 --mode $mode 2>/dev/null || fail "soup $mode"
+  "$svodag" build "$work/soup.obj" -o "$work/tiled-$mode.svdag" --depth 7 --tile-depth 4 --mode $mode 2>/dev/null || fail "soup $mode tiled"
+  cmp -s "$work/whole-$mode.svdag" "$work/tiled-$mode.svdag" || fail "the tiled soup differs in $mode"
+done
+printf 'v 0.1 0.2 0.05\nv 0.95 0.3 0.2\nv 0.4 0.9 0.1\nv 0.5 0.45 0.97\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n' >"$work/tet.obj"
+"$svodag" build "$work/tet.obj" -o "$work/whole-solid.svdag" --depth 7 --tile-depth 7 --fill solid 2>/dev/null || fail "tet solid"
+"$svodag" build "$work/tet.obj" -o "$work/tiled-solid.svdag" --depth 7 --tile-depth 4 --fill solid 2>/dev/null || fail "tet solid tiled"
+cmp -s "$work/whole-solid.svdag" "$work/tiled-solid.svdag" || fail "the tiled solid tetrahedron differs"
 
 echo "cli_attack_test: ok"
