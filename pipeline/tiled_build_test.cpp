@@ -228,12 +228,18 @@ TEST_F(TiledBuild, JournalIgnoresATornLastLine) {
   EXPECT_EQ(j.entries()[1][1], "00000000000000a1");
   j.append({"done"});
   EXPECT_EQ(Journal(path).entries().size(), 3u);
-  // A flipped byte in a whole line ends the journal there.
+  // A flipped byte in a whole line drops that line alone: the finished
+  // work the lines after it name is kept, and appends follow them.
   std::string text = bytesOf(path).data();
   text.resize(bytesOf(path).size());
   text[2] = 'X';
   std::ofstream(path, std::ios::binary | std::ios::trunc) << text;
-  EXPECT_EQ(Journal(path).entries().size(), 0u);
+  Journal damaged(path);
+  ASSERT_EQ(damaged.entries().size(), 2u);
+  EXPECT_EQ(damaged.entries()[0][1], "00000000000000a1");
+  EXPECT_EQ(damaged.entries()[1][0], "done");
+  damaged.append({"tile", "00000000000000a3", "9"});
+  EXPECT_EQ(Journal(path).entries().size(), 3u);
 }
 
 TEST_F(TiledBuild, ASecondBuildInTheSameWorkDirectoryIsRefused) {

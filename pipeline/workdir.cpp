@@ -138,13 +138,19 @@ std::string lineChecksum(const std::string& text) { return hex64(XXH3_64bits(tex
 Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
   std::ifstream in(path_, std::ios::binary);
   std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  size_t good = 0;  // bytes of whole, checked lines
+  size_t good = 0;  // bytes of whole lines, up to the torn tail
   for (size_t begin = 0; begin < content.size();) {
     const size_t end = content.find('\n', begin);
     if (end == std::string::npos) break;  // torn last line
     const std::string line = content.substr(begin, end - begin);
     const size_t space = line.rfind(' ');
-    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) break;
+    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) {
+      // A damaged whole line (a flipped byte, a block lost in a power cut)
+      // is skipped alone: each line checks itself, and the finished tiles
+      // the lines after it name are kept.
+      begin = good = end + 1;
+      continue;
+    }
     std::vector<std::string> fields;
     std::istringstream words(line.substr(0, space));
     for (std::string w; words >> w;) fields.push_back(w);
