@@ -1,5 +1,6 @@
 #include "apps/commands.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -58,6 +59,8 @@ std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv) {
   }
   return std::nullopt;
 }
+
+void ignoreFileSizeSignal() { ::signal(SIGXFSZ, SIG_IGN); }
 
 int reportFailure() {
   try {

@@ -41,6 +41,11 @@ void addRenderCommand(CLI::App& app, RenderCommand& command);
 // a usage error: 2), nothing when the command should run.
 std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv);
 
+// First in main: a write past `ulimit -f` fails with EFBIG and is reported
+// as an error naming the file, instead of SIGXFSZ killing the process
+// without a word (exit 153).
+void ignoreFileSizeSignal();
+
 // Call in a catch (...): says what failed on stderr and gives the exit code
 // of its class (docs/cli.md).
 int reportFailure();

@@ -117,6 +117,7 @@ int runBuildEach(const BuildOptions& batch) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  ignoreFileSizeSignal();
   CLI::App app{"svodag: triangle meshes to sparse voxel DAGs"};
   app.require_subcommand(1);
   app.set_version_flag("--version", SVODAG_VERSION);

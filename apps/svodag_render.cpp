@@ -50,6 +50,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
 }  // namespace
 
 int main(int argc, char** argv) {
+  ignoreFileSizeSignal();
   CLI::App app{"svodag-render: `svodag render`, which writes pictures through OpenImageIO (svodag runs it for that command)"};
   app.require_subcommand(1);
   RenderCommand c;

@@ -49,6 +49,7 @@ int runImportVdb(const std::string& in, const std::string& out, const std::strin
 }  // namespace
 
 int main(int argc, char** argv) {
+  ignoreFileSizeSignal();
   CLI::App app{"svodag-vdb: svodag's commands that use OpenVDB (svodag runs it for them)"};
   app.require_subcommand(1);
   VdbCommands c;

@@ -174,4 +174,12 @@ printf 'v 0.1 0.2 0.05\nv 0.95 0.3 0.2\nv 0.4 0.9 0.1\nv 0.5 0.45 0.97\nf 1 3 2\
 "$svodag" build "$work/tet.obj" -o "$work/tiled-solid.svdag" --depth 7 --tile-depth 4 --fill solid 2>/dev/null || fail "tet solid tiled"
 cmp -s "$work/whole-solid.svdag" "$work/tiled-solid.svdag" || fail "the tiled solid tetrahedron differs"
 
+# A write past `ulimit -f` is an I/O error naming the file (exit 5), not
+# SIGXFSZ killing svodag without a word (exit 153); the rerun finishes.
+code=0
+( ulimit -f 4; exec "$svodag" build "$work/soup.obj" -o "$work/limited.svdag" --depth 7 ) 2>"$work/err" || code=$?
+[ $code -eq 5 ] && grep -q "limited.svdag.work/bins/triangles.bin: write failed at byte 4096: File too large" "$work/err" ||
+  fail "ulimit -f 4: exit $code, $(cat "$work/err")"
+expect 0 "limited.svdag: 303 triangles" build "$work/soup.obj" -o "$work/limited.svdag" --depth 7
+
 echo "cli_attack_test: ok"
