@@ -227,6 +227,7 @@ int main(int argc, char** argv) {
     }
     if (*mergeCmd) {
       refuseToReplace(mergePlan.output, force);
+      mergePlan.force = force;
       if (!memory.empty()) mergePlan.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = mergePlanned(mergePlan);
       std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n", mergePlan.output.c_str(),

@@ -754,6 +754,11 @@ void writeStage(const BuildContext& c, const MergedDag& merged, const std::vecto
                    {.flushToDisk = true,
                     .afterSection = [] { crashPoint("write-section"); },
                     .beforeRename = [&](uint64_t headerChecksum, uint64_t bytes) {
+                      // The command checked the output at its start; another build
+                      // with its own work directory may have written it since.
+                      if (!c.options.force && fs::exists(c.options.output))
+                        throw Error(ErrorKind::Usage, c.options.output + ": exists already (written while this build ran); give --force to replace it (" +
+                                                          c.work.root() + " keeps the finished work)");
                       c.journal.append({"done", hex64(headerChecksum), std::to_string(bytes)});
                     }});
   crashPoint("output-renamed");
@@ -1123,6 +1128,7 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
       if (entry.path().filename().string().find(".tmp-") != std::string::npos) fs::remove(entry.path(), error);
   }
   p.options.output = m.output;
+  p.options.force = m.force;
   Progress progress(parseProgressFormat(m.progress));
   const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read

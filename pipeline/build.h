@@ -55,6 +55,7 @@ struct MergePlanOptions {
   uint64_t memoryBudget = 0;
   std::string progress = "none";
   bool keepWork = false;
+  bool force = false;  // replace an output that appears while the merge runs
 };
 
 struct BuildReport {

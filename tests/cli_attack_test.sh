@@ -182,4 +182,23 @@ code=0
   fail "ulimit -f 4: exit $code, $(cat "$work/err")"
 expect 0 "limited.svdag: 303 triangles" build "$work/soup.obj" -o "$work/limited.svdag" --depth 7
 
+# Two builds of one output with their own work directories: the one that
+# finishes second does not replace what the first wrote (it used to, after
+# both had checked at their start that the output did not exist).
+SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$work/soup.obj" -o "$work/twice.svdag" --depth 6 --work "$work/wa" 2>"$work/held.err" &
+pid=$!
+until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
+  kill -0 "$pid" 2>/dev/null || fail "the first build ended before it was held: $(cat "$work/held.err")"
+  sleep 0.02
+done
+expect 0 "twice.svdag: 303 triangles .* at depth 7" build "$work/soup.obj" -o "$work/twice.svdag" --depth 7 --work "$work/wb"
+kill -CONT "$pid"
+code=0
+wait "$pid" || code=$?
+[ $code -eq 2 ] && grep -q "twice.svdag: exists already (written while this build ran); give --force to replace it" "$work/held.err" ||
+  fail "the held build: exit $code, $(cat "$work/held.err")"
+"$svodag" info "$work/twice.svdag" | grep -q "^depth       7 " || fail "the second build's output was replaced"
+ls "$work" | grep -q "twice.svdag.tmp" && fail "the refused write left its temporary file"
+expect 0 "twice.svdag: 303 triangles .* at depth 6" build "$work/soup.obj" -o "$work/twice.svdag" --depth 6 --work "$work/wa" --force
+
 echo "cli_attack_test: ok"
