@@ -1,5 +1,6 @@
 #include "apps/commands.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -65,6 +66,8 @@ std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv) {
   return std::nullopt;
 }
 
+void ignoreFileSizeSignal() { ::signal(SIGXFSZ, SIG_IGN); }
+
 int reportFailure() {
   try {
     throw;
@@ -80,7 +83,14 @@ int reportFailure() {
   }
 }
 
+void refuseDirectory(const std::string& path) {
+  // Found before the work, not by the rename at its end.
+  if (std::filesystem::is_directory(path))
+    throw Error(ErrorKind::Usage, path + ": is a directory; give the path of the file to write");
+}
+
 void refuseToReplace(const std::string& path, bool force) {
+  refuseDirectory(path);
   if (!force && std::filesystem::exists(path))
     throw Error(ErrorKind::Usage, path + ": exists already; give --force to replace it");
 }

@@ -8,7 +8,9 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -191,12 +193,23 @@ std::string buildMetadata(const BuildOptions& options, const std::vector<SourceF
   return meta.dump();
 }
 
+// --depth or --voxel-size, and a voxel size that is a size: NaN, negative or
+// infinite is named as given, not passed on as "no voxel size".
+void checkGridChoice(const BuildOptions& options) {
+  if (options.voxelSize != 0.0 && !(options.voxelSize > 0 && std::isfinite(options.voxelSize))) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", options.voxelSize);
+    throw Error(ErrorKind::Usage, std::string("--voxel-size ") + text + ": must be a positive finite number");
+  }
+  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+}
+
 }  // namespace
 
 BuildReport buildInMemory(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
-  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+  checkGridChoice(options);
 
   // Parameters first: a typo must not cost a pass over the inputs.
   const VoxelMode mode = parseMode(options.mode);
@@ -387,6 +400,24 @@ void checkUnchanged(const std::vector<InputFile>& inputs, const WorkDir& work) {
     if (const std::string change = input.changeSinceOpened(); !change.empty())
       throw Error(ErrorKind::Input, input.path() + ": changed during the build (" + change + "); nothing was written, " + work.root() +
                                         " is kept (give --force to build the file as it is now)");
+}
+
+// A folder the output cannot be written in is found before the work, not
+// by the write at its end. A folder that does not exist yet is made with
+// the default work directory, as before.
+void checkOutputFolderWritable(const std::string& output) {
+  const std::string folder = std::filesystem::path(output).parent_path().string();
+  if (::access(folder.empty() ? "." : folder.c_str(), W_OK | X_OK) != 0 && errno != ENOENT)
+    throwIoError(folder.empty() ? "." : folder, "cannot write " + output + " in it", errno);
+}
+
+// What is wrong with tiles of depth `tileDepth` in a grid of `depth`; ""
+// when nothing is. A build checks --tile-depth, a shard or merge the plan's.
+std::string tileDepthProblem(int tileDepth, int depth) {
+  if (tileDepth < kMinDepth || tileDepth > depth)
+    return "must lie in [" + std::to_string(kMinDepth) + ", " + std::to_string(depth) + "] (the grid's depth)";
+  if (depth - tileDepth > 7) return "too many tiles; give at least " + std::to_string(depth - 7);
+  return "";
 }
 
 // --work, or by default OUTPUT.work beside the output.
@@ -654,6 +685,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   }
   // The largest bins first, so that no thread is left with a big one at the end.
   report.tilesBuilt = todo.size();
+  report.tileJobsReused = reused;
   std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
   for (uint64_t tile : todo) bySize.push_back({bins.triangles(binOf(tile)), tile});
   std::stable_sort(bySize.begin(), bySize.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
@@ -677,6 +709,11 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   std::mutex finishedLock;
   VoxelizeStats totals;
   report.tileThreads = std::min(tileThreads(c.grid.tileDepth, c.budget, c.threads, c.fill == Fill::Solid), int(std::max<size_t>(1, todo.size())));
+  // Each tile in flight gets its share of the half of the budget the tiles
+  // have: a tile whose voxels need more (a few triangles across a deep grid)
+  // is refused with the figures instead of taking the machine's memory.
+  const uint64_t tileShare = uint64_t(double(c.budget) * 0.5 / report.tileThreads);
+  auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
   onThreads(report.tileThreads, [&](int) {
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
@@ -685,7 +722,16 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           std::lock_guard guard(finishedLock);
           checkFreeSpace(c.work.root(), largestTileBytes, "building tile " + std::to_string(tile));
         }
-        const TileOutcome outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile));
+        TileOutcome outcome;
+        try {
+          outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill, c.work.tile(tile), tileShare);
+        } catch (const MemoryShareExceeded& e) {
+          const uint64_t edge = uint64_t{1} << c.grid.tileDepth;
+          throw Error(ErrorKind::Usage, c.sceneName + ": tile " + std::to_string(tile) + " (" + std::to_string(edge) + "^3 voxels) needs " +
+                                            e.what() + ", more than its " + mib(tileShare) + " of the " + mib(c.budget) + " --memory on " +
+                                            std::to_string(report.tileThreads) + " thread" + (report.tileThreads > 1 ? "s" : "") +
+                                            ": give more --memory or a smaller --depth (finished tiles are kept)");
+        }
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
         const bool countRays = c.binBy == BinBy::Tile || c.grid.tileCoord(tile).z == 0;
@@ -785,6 +831,11 @@ void writeStage(const BuildContext& c, const MergedDag& merged, const std::vecto
                    {.flushToDisk = true,
                     .afterSection = [] { crashPoint("write-section"); },
                     .beforeRename = [&](uint64_t headerChecksum, uint64_t bytes) {
+                      // The command checked the output at its start; another build
+                      // with its own work directory may have written it since.
+                      if (!c.options.force && fs::exists(c.options.output))
+                        throw Error(ErrorKind::Usage, c.options.output + ": exists already (written while this build ran); give --force to replace it (" +
+                                                          c.work.root() + " keeps the finished work)");
                       c.journal.append({"done", hex64(headerChecksum), std::to_string(bytes)});
                     }});
   crashPoint("output-renamed");
@@ -799,7 +850,7 @@ void writeStage(const BuildContext& c, const MergedDag& merged, const std::vecto
 BuildReport build(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
-  if ((options.depth == 0) == (options.voxelSize == 0.0)) throw Error(ErrorKind::Usage, "build: give exactly one of --depth and --voxel-size");
+  checkGridChoice(options);
   if (options.output.empty() && !options.planOnly) throw Error(ErrorKind::Usage, "build: no output file");
   if (options.planOnly && options.workDir.empty()) throw Error(ErrorKind::Usage, "plan: give --work (the shared directory the tile jobs use)");
   const VoxelMode mode = parseMode(options.mode);
@@ -811,6 +862,7 @@ BuildReport build(const BuildOptions& options) {
   // pass (checksum, scan, partition), so that all of them read one file; a
   // FIFO, a device or a missing file fails here, before any work directory.
   checkOpenFileLimit(threads, options.inputs.size());
+  if (!options.planOnly) checkOutputFolderWritable(options.output);
   std::vector<InputFile> inputs;
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
   ReadOptions read;
@@ -852,7 +904,13 @@ BuildReport build(const BuildOptions& options) {
   // its scan can be trusted, and its tile depth is kept unless one is given.
   const std::string before = readText(work.manifest());
   if (before.empty()) {
-    // No manifest: whatever else is there is not known to be this build's.
+    // No manifest: whatever else is there is not known to be this build's,
+    // and is cleared only when it is svodag's own debris.
+    if (const std::string foreign = work.foreignEntry(); !foreign.empty()) {
+      discardUnusedWork.discard = false;  // not ours to remove
+      throw Error(ErrorKind::Usage, work.root() + ": not a work directory of svodag (it holds " + foreign +
+                                        " and no manifest.json); give a new or empty --work directory");
+    }
     journal.clear();
     work.removeArtifacts();
   }
@@ -889,11 +947,9 @@ BuildReport build(const BuildOptions& options) {
 
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
   if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid);
-  if (tileDepth < kMinDepth || tileDepth > depth)
-    throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": must lie in [" + std::to_string(kMinDepth) + ", " +
-                                      std::to_string(depth) + "] (the grid's depth)");
+  if (const std::string problem = tileDepthProblem(tileDepth, depth); !problem.empty())
+    throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": " + problem);
   const TileGrid grid{depth, tileDepth};
-  if (grid.tileLevels() > 7) throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": too many tiles; give at least " + std::to_string(depth - 7));
   const std::string manifest = manifestFor(tileDepth);
   if (const std::string differences = before.empty() ? "" : manifestDifferences(before, manifest); !differences.empty()) {
     if (!options.force)
@@ -1077,7 +1133,19 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock, const st
   p.report.skippedTriangles = journalCount((*scan)[2], p.work->journal());
   const std::string sceneName = o.inputs.size() == 1 ? o.inputs[0] : "the input meshes";
   p.depth = o.depth;
+  // A manifest edited by hand must not reach the voxelizer (exit 70) or the
+  // octree with a grid the plan did not make.
+  const bool byDepth = o.voxelSize == 0.0 && o.depth >= kMinDepth && o.depth <= kMaxDepth;
+  const bool bySize = o.depth == 0 && o.voxelSize > 0 && std::isfinite(o.voxelSize);
+  if (!byDepth && !bySize) {
+    char size[32];
+    std::snprintf(size, sizeof size, "%g", o.voxelSize);
+    throw Error(ErrorKind::Format, p.work->manifest() + ": parameters depth " + std::to_string(o.depth) + ", voxel_size " + size +
+                                       ": not a grid svodag plans (run svodag plan again)");
+  }
   p.transform = sceneGrid(bounds, o, sceneName, p.depth);
+  if (const std::string problem = tileDepthProblem(o.tileDepth, p.depth); !problem.empty())
+    throw Error(ErrorKind::Format, p.work->manifest() + ": tile_depth " + std::to_string(o.tileDepth) + ": " + problem + " (run svodag plan again)");
   p.grid = TileGrid{p.depth, o.tileDepth};
   p.report.depth = p.depth;
   p.report.tileDepth = o.tileDepth;
@@ -1117,7 +1185,8 @@ BuildReport buildShard(const ShardOptions& s) {
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   progress.finish(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
-                                 {"tiles_built", p.report.tilesBuilt}, {"voxels", p.report.voxels}}
+                                 {"tiles_built", p.report.tilesBuilt},
+                                 {"tiles_reused", p.report.tileJobsReused}, {"voxels", p.report.voxels}}
                       .dump());
   return p.report;
 }
@@ -1125,6 +1194,7 @@ BuildReport buildShard(const ShardOptions& s) {
 BuildReport mergePlanned(const MergePlanOptions& m) {
   const auto start = std::chrono::steady_clock::now();
   if (m.output.empty()) throw Error(ErrorKind::Usage, "merge: no output file");
+  checkOutputFolderWritable(m.output);
   PlannedWork p = openPlanned(m.workDir, WorkDir::Lock::Exclusive, "");
   const fs::path outputPath(m.output);
   removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
@@ -1136,6 +1206,7 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
       if (entry.path().filename().string().find(".tmp-") != std::string::npos) fs::remove(entry.path(), error);
   }
   p.options.output = m.output;
+  p.options.force = m.force;
   Progress progress(parseProgressFormat(m.progress));
   const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
   const std::unique_ptr<TriangleBins> bins = partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read

@@ -6,6 +6,7 @@
 #include <xxhash.h>
 
 #include <algorithm>
+#include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -41,29 +42,49 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
   return true;
 }
 
-// Solid fill: whether the triangle's xy projection may meet the square
-// [x0, x1] x [y0, y1] (voxel units, already widened like cellRangeOf's
-// range). No ray of a column whose square it misses crosses it, so the
-// column needs none of it (a sliver's bounding box meets T^2 columns, its
-// projection about 3T). The separating axes are the projected edges',
-// with a tolerance far above their rounding: a column kept by mistake costs
-// time, never a voxel. The bounding box's axes were tested by cellRangeOf.
-bool projectionMayMeetSquare(const double u[3][2], double x0, double x1, double y0, double y1) {
-  double magnitude = std::max({std::abs(x0), std::abs(x1), std::abs(y0), std::abs(y1)});
-  for (int i = 0; i < 3; ++i) magnitude = std::max({magnitude, std::abs(u[i][0]), std::abs(u[i][1])});
-  for (int i = 0; i < 3; ++i) {
-    const double* a = u[i];
-    const double* b = u[(i + 1) % 3];
-    const double* c = u[(i + 2) % 3];
-    const double ex = b[0] - a[0], ey = b[1] - a[1];
-    // f(p) = ex (p_y - a_y) - ey (p_x - a_x): 0 on the edge's line; the
-    // triangle's values are 0, 0 and f(c).
-    auto f = [&](double x, double y) { return ex * (y - a[1]) - ey * (x - a[0]); };
-    const double fc = f(c[0], c[1]);
-    const double corners[4] = {f(x0, y0), f(x0, y1), f(x1, y0), f(x1, y1)};
-    const double lo = *std::min_element(corners, corners + 4), hi = *std::max_element(corners, corners + 4);
-    const double tolerance = 1e-9 * (std::abs(ex) + std::abs(ey)) * (magnitude + 1);
-    if (hi < std::min(0.0, fc) - tolerance || lo > std::max(0.0, fc) + tolerance) return false;
+// Whether the triangle (voxel units) can touch the box [lo, hi] (voxel
+// units) widened by
+// two cells: the separating-axis test (the box's three axes, the normal, the
+// nine edge-by-axis products), each with a margin far above its rounding.
+// A zero axis separates nothing and is skipped, so a zero-area triangle is
+// tested as its segment. A triangle whose bounding box spans many tiles
+// (a diagonal: 64^3 tiles for 64 it crosses) goes only to those it nears.
+bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo[3], const int64_t hi[3], bool columnsOnly) {
+  double centre[3], half[3];
+  for (int a = 0; a < 3; ++a) {
+    centre[a] = 0.5 * (double(lo[a]) + double(hi[a]));
+    half[a] = 0.5 * (double(hi[a]) - double(lo[a])) + 2;
+  }
+  auto separated = [&](const double axis[3]) {
+    if (axis[0] == 0 && axis[1] == 0 && axis[2] == 0) return false;
+    double tMin = INFINITY, tMax = -INFINITY, magnitude = 0;
+    for (const auto& p : v) {
+      const double t = axis[0] * (p[0] - centre[0]) + axis[1] * (p[1] - centre[1]) + axis[2] * (p[2] - centre[2]);
+      tMin = std::min(tMin, t), tMax = std::max(tMax, t);
+      for (int a = 0; a < 3; ++a) magnitude += std::abs(axis[a] * (p[a] - centre[a]));
+    }
+    const double radius = half[0] * std::abs(axis[0]) + half[1] * std::abs(axis[1]) + half[2] * std::abs(axis[2]);
+    const double slack = 1e-9 * (magnitude + radius);
+    return tMin > radius + slack || tMax < -radius - slack;
+  };
+  const double e[3][3] = {{v[1][0] - v[0][0], v[1][1] - v[0][1], v[1][2] - v[0][2]},
+                          {v[2][0] - v[1][0], v[2][1] - v[1][1], v[2][2] - v[1][2]},
+                          {v[0][0] - v[2][0], v[0][1] - v[2][1], v[0][2] - v[2][2]}};
+  if (columnsOnly) {
+    // Solid fill's bins are columns of tiles: the projection along z
+    // against the column's square (the edges' normals in the xy plane).
+    for (const auto& d : e) {
+      const double axis[3] = {-d[1], d[0], 0};
+      if (separated(axis)) return false;
+    }
+    return true;
+  }
+  const double normal[3] = {e[0][1] * e[1][2] - e[0][2] * e[1][1], e[0][2] * e[1][0] - e[0][0] * e[1][2], e[0][0] * e[1][1] - e[0][1] * e[1][0]};
+  if (separated(normal)) return false;
+  for (const auto& d : e) {
+    const double axes[3][3] = {{0, -d[2], d[1]}, {d[2], 0, -d[0]}, {-d[1], d[0], 0}};  // d x each box axis
+    for (const auto& axis : axes)
+      if (separated(axis)) return false;
   }
   return true;
 }
@@ -87,15 +108,19 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
     if (!cellRangeOf(t, transform_, gridSize, lo, hi)) continue;
     for (int a = 0; a < 3; ++a) lo[a] >>= k, hi[a] >>= k;
     if (by_ == BinBy::Column) lo[2] = hi[2] = 0;
-    double u[3][2];  // the projection in voxel units, by cellRangeOf's division
-    for (int i = 0; i < 3; ++i)
-      for (int a = 0; a < 2; ++a) u[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
+    const bool oneBin = lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2];
+    std::array<std::array<double, 3>, 3> v{};
+    for (int i = 0; i < 3 && !oneBin; ++i)
+      for (int a = 0; a < 3; ++a) v[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
     for (int64_t tx = lo[0]; tx <= hi[0]; ++tx)
       for (int64_t ty = lo[1]; ty <= hi[1]; ++ty)
         for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
-          if (by_ == BinBy::Column && (lo[0] < hi[0] || lo[1] < hi[1]) &&
-              !projectionMayMeetSquare(u, double(tx << k) - 2, double((tx + 1) << k) + 2, double(ty << k) - 2, double((ty + 1) << k) + 2))
-            continue;
+          if (!oneBin) {
+            // The tile's closed cells span [t << k, (t + 1) << k] in voxel units.
+            const int64_t boxLo[3] = {tx << k, ty << k, by_ == BinBy::Column ? 0 : tz << k};
+            const int64_t boxHi[3] = {(tx + 1) << k, (ty + 1) << k, by_ == BinBy::Column ? gridSize : (tz + 1) << k};
+            if (!mayTouchBox(v, boxLo, boxHi, by_ == BinBy::Column)) continue;
+          }
           const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
                                                     : grid_.tileIndex(tx, ty, tz);
           if (buffer_.size() == buffer_.capacity() && !grow()) flush();

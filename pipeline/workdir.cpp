@@ -72,6 +72,29 @@ std::string WorkDir::level(int globalLevel) const {
   return root_ + name;
 }
 
+std::string WorkDir::foreignEntry() const {
+  // What each folder of a work directory holds; temporaries (NAME.tmp-HOST-PID) anywhere.
+  auto own = [](const std::string& folder, const std::string& name) {
+    if (name.find(".tmp-") != std::string::npos) return true;
+    if (folder.empty())
+      return name == "lock" || name == "journal" || name == "manifest.json" || name == "plan.json" || name == "bins" || name == "tiles" ||
+             name == "levels" || name.starts_with("journal.shard-") || name.starts_with("svodag-vertices-");
+    if (folder == "bins") return name.starts_with("triangles.bin");
+    if (folder == "tiles")
+      return name.size() == 16 + 6 && name.ends_with(".svdag") && name.find_first_not_of("0123456789abcdef") == 16;
+    return name.starts_with("level-") || name.ends_with(".scratch");  // levels
+  };
+  for (const std::string folder : {"", "bins", "tiles", "levels"}) {
+    std::error_code error;
+    const fs::path dir = folder.empty() ? fs::path(root_) : fs::path(root_) / folder;
+    for (const auto& entry : fs::directory_iterator(dir, error)) {
+      const std::string name = entry.path().filename().string();
+      if (!own(folder, name)) return (folder.empty() ? name : folder + "/" + name);
+    }
+  }
+  return "";
+}
+
 void WorkDir::removeArtifacts() const {
   for (const std::string& journal : shardJournals()) {
     std::error_code error;
@@ -115,13 +138,19 @@ std::string lineChecksum(const std::string& text) { return hex64(XXH3_64bits(tex
 Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
   std::ifstream in(path_, std::ios::binary);
   std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  size_t good = 0;  // bytes of whole, checked lines
+  size_t good = 0;  // bytes of whole lines, up to the torn tail
   for (size_t begin = 0; begin < content.size();) {
     const size_t end = content.find('\n', begin);
     if (end == std::string::npos) break;  // torn last line
     const std::string line = content.substr(begin, end - begin);
     const size_t space = line.rfind(' ');
-    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) break;
+    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) {
+      // A damaged whole line (a flipped byte, a block lost in a power cut)
+      // is skipped alone: each line checks itself, and the finished tiles
+      // the lines after it name are kept.
+      begin = good = end + 1;
+      continue;
+    }
     std::vector<std::string> fields;
     std::istringstream words(line.substr(0, space));
     for (std::string w; words >> w;) fields.push_back(w);
