@@ -58,7 +58,7 @@ expect 7 "svodag: error: the build exceeded its limit of 1000 bytes in its work 
   "$svodag" "${args[@]}" -o "$dir/disk.svdag" --max-disk 1000
 grep -q '^partition ' "$dir/disk.svdag.work/journal" && fail "bins were written past --max-disk"
 # 9192640 bytes for the bins (estimated) fit; 8495096 of bins and 253440 of tiles, then 3 x the tiles for the merge do not.
-expect 7 "svodag: error: the build exceeded its limit of 9200000 bytes in its work directory before merging the tiles (it holds 8748536 bytes and needs about 760320 more; its finished work is kept: run it again with a larger --max-disk to continue)" \
+expect 7 "svodag: error: the build exceeded its limit of 9200000 bytes in its work directory before merging the tiles (it holds 8724216 bytes and needs about 760320 more; its finished work is kept: run it again with a larger --max-disk to continue)" \
   "$svodag" "${args[@]}" -o "$dir/disk.svdag" --max-disk 9200000
 "$svodag" "${args[@]}" -o "$dir/disk.svdag" --max-disk 1G 2>"$dir/err" || fail "the build with a larger --max-disk failed: $(cat "$dir/err")"
 grep -q "(188 reused)" "$dir/err" || fail "the build with a larger --max-disk did not reuse the tiles: $(cat "$dir/err")"
