@@ -20,7 +20,7 @@ class ObjParser final : public IndexedMeshParser {
       : IndexedMeshParser(Indexing::FromOneOrBack),
         path_(source.path),
         file_(source),
-        lines_(text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
+        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
 
   std::string place() const override {
     return where() + (lastWasFace_ ? ": face " + std::to_string(faceIndex_ - 1)

@@ -140,3 +140,24 @@ TEST(ObjReader, ConcaveFacesAreEarClippedAndNonPlanarOnesWarned) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(ObjReader, BinaryDataIsRefusedNotSkippedAsUnknownStatements) {
+  // An OBJ skips the statements it does not know; binary bytes are not one, and a file of them is no empty mesh.
+  const std::string zeros = writeFile("zeros.obj", std::string(size_t{1} << 20, '\0'));
+  EXPECT_NE(streamError(zeros).find("zeros.obj:1: a NUL byte: binary data, not text"), std::string::npos) << streamError(zeros);
+  const std::string later = writeFile("nul-later.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n" + std::string("\x01\x02\0\x03\n", 5));
+  EXPECT_NE(readMeshError(later).find("nul-later.obj:5: a NUL byte"), std::string::npos) << readMeshError(later);
+  const std::string off = writeFile("zeros.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n" + std::string(1, '\0'));
+  EXPECT_NE(streamError(off).find("zeros.off:7: a NUL byte"), std::string::npos) << streamError(off);
+}
+
+TEST(ObjReader, ControlBytesInAQuotedWordAreEscaped) {
+  const std::string path = writeFile("control.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\x1b[2J\n");
+  EXPECT_NE(streamError(path).find("face 0: '3\\x1b[2J' is not a vertex index"), std::string::npos) << streamError(path);
+}
+
+}  // namespace svodag

@@ -28,7 +28,7 @@ class OffParser final : public IndexedMeshParser {
       : IndexedMeshParser(Indexing::FromZero),
         path_(source.path),
         file_(source),
-        lines_(text::textStart(path_, file_.begin(), file_.end()), file_.end()) {
+        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end()) {
     readHeader();
   }
 

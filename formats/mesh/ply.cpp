@@ -195,7 +195,7 @@ class PlyParser final : public IndexedMeshParser {
 
   void readHeader() {
     const char* start = text::textStart(path_, file_.begin(), file_.end());
-    text::LineReader lines(start, file_.end());
+    text::LineReader lines(path_, start, file_.end());
     std::string_view line;
     if (!lines.next(line) || line != "ply") headerError(1, "not a PLY file (no 'ply' line)");
     // The header's line end decides what ends "end_header": after a lone CR,

@@ -54,7 +54,7 @@ bool isBinaryStl(const MappedFile& file) {
 class StlReader {
  public:
   StlReader(const MeshSource& source, bool skipBad)
-      : path_(source.path), file_(source), skipBad_(skipBad), lines_(file_.begin(), file_.end()) {
+      : path_(source.path), file_(source), skipBad_(skipBad), lines_(path_, file_.begin(), file_.end()) {
     binary_ = isBinaryStl(file_);
     if (!binary_) return;
     if (file_.size() < kHeaderBytes)

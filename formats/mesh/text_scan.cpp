@@ -1,5 +1,6 @@
 #include "formats/mesh/text_scan.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cstdlib>
 #include <cstring>
@@ -45,8 +46,19 @@ bool parseInt(const char*& p, const char* end, int64_t& value) {
 std::string quoteWord(const char* p, const char* end) {
   const char* stop = wordEnd(p, end);
   constexpr size_t kLongest = 40;
-  if (static_cast<size_t>(stop - p) > kLongest) return "'" + std::string(p, kLongest) + "...'";
-  return "'" + std::string(p, stop) + "'";
+  const bool shortened = static_cast<size_t>(stop - p) > kLongest;
+  if (shortened) stop = p + kLongest;
+  std::string quoted = "'";
+  for (; p < stop; ++p) {
+    const auto u = static_cast<unsigned char>(*p);
+    if (u >= 0x20 && u < 0x7f) {
+      quoted += *p;
+    } else {
+      static const char kHex[] = "0123456789abcdef";
+      quoted += {'\\', 'x', kHex[u >> 4], kHex[u & 15]};
+    }
+  }
+  return quoted + (shortened ? "...'" : "'");
 }
 
 const char* textStart(const std::string& path, const char* begin, const char* end) {
@@ -65,15 +77,29 @@ const char* textStart(const std::string& path, const char* begin, const char* en
   return begin;
 }
 
+const char* LineReader::findNewline() const {
+  // Chunk by chunk, so that a NUL byte is found before a huge line is scanned to its end.
+  constexpr size_t kChunk = size_t{1} << 16;
+  for (const char* chunk = p_; chunk < end_; chunk += kChunk) {
+    const size_t n = std::min(kChunk, static_cast<size_t>(end_ - chunk));
+    const auto* newline = static_cast<const char*>(std::memchr(chunk, '\n', n));
+    const size_t upTo = newline ? static_cast<size_t>(newline - chunk) : n;
+    if (const auto* nul = static_cast<const char*>(std::memchr(chunk, '\0', upTo))) {
+      uint64_t line = nextLineNumber_;  // counted on only now, for the message
+      for (const char* c = p_; c < nul; ++c) line += *c == '\n' || (*c == '\r' && c + 1 < end_ && c[1] != '\n');
+      throw Error(ErrorKind::Input, path_ + ":" + std::to_string(line) + ": a NUL byte: binary data, not text");
+    }
+    if (newline) return newline;
+  }
+  return end_;
+}
+
 bool LineReader::next(std::string_view& line) {
   if (p_ >= end_) return false;
   lineNumber_ = nextLineNumber_;
   joined_.clear();
   for (;;) {
-    if (!newline_ || newline_ < p_) {
-      newline_ = static_cast<const char*>(std::memchr(p_, '\n', static_cast<size_t>(end_ - p_)));
-      if (!newline_) newline_ = end_;
-    }
+    if (!newline_ || newline_ < p_) newline_ = findNewline();
     const char* stop = newline_;
     const char* next = newline_ < end_ ? newline_ + 1 : end_;
     if (const auto* cr = static_cast<const char*>(std::memchr(p_, '\r', static_cast<size_t>(stop - p_)))) {

@@ -39,7 +39,8 @@ bool parseDouble(const char*& p, const char* end, double& value);
 // which the caller checks. Advances `p`; false (p unchanged) otherwise.
 bool parseInt(const char*& p, const char* end, int64_t& value);
 
-// The word at `p` for a message, shortened if it is long.
+// The word at `p` for a message, shortened if it is long; bytes that are
+// not printable ASCII are written \xNN, so binary junk cannot garble it.
 std::string quoteWord(const char* p, const char* end);
 
 // Where the text of a file (begin, end) starts: past a UTF-8 byte-order
@@ -51,11 +52,13 @@ const char* textStart(const std::string& path, const char* begin, const char* en
 // Lines of a text, numbered from 1, ended by "\n", "\r\n" or a lone "\r"
 // (classic Mac OS and some exporters). Optionally a backslash at the end of
 // a line joins it to the next one (OBJ), in which case the joined line is
-// numbered by its first line.
+// numbered by its first line. A NUL byte is an error naming `path` and its
+// line: no text format has one, so it is binary data (a file of zeros, a
+// binary file misnamed), refused before any long line is read in full.
 class LineReader {
  public:
-  LineReader(const char* begin, const char* end, bool joinContinuations = false)
-      : p_(begin), end_(end), join_(joinContinuations) {}
+  LineReader(const std::string& path, const char* begin, const char* end, bool joinContinuations = false)
+      : path_(path), p_(begin), end_(end), join_(joinContinuations) {}
 
   // The next line without its line end; false at the end of the text.
   bool next(std::string_view& line);
@@ -64,6 +67,9 @@ class LineReader {
   const char* position() const { return p_; }
 
  private:
+  const char* findNewline() const;
+
+  std::string path_;
   const char* p_;
   const char* end_;
   bool join_;
