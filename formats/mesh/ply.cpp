@@ -269,14 +269,32 @@ class PlyParser final : public IndexedMeshParser {
     }
   }
 
-  void findVerticesAndFaces() {
+  // The one element called `name`, or -1. A second one is an error: only
+  // one would be read, and the other's records silently lost.
+  int uniqueElement(std::string_view name) const {
+    int found = -1;
     for (size_t i = 0; i < elements_.size(); ++i) {
-      if (elements_[i].name == "vertex" && vertexElement_ < 0) vertexElement_ = int(i);
-      if (elements_[i].name == "face" && faceElement_ < 0) faceElement_ = int(i);
+      if (elements_[i].name != name) continue;
+      if (found >= 0)
+        headerError(elements_[i].headerLine, "a second '" + std::string(name) + "' element (the first is on line " +
+                                                 std::to_string(elements_[size_t(found)].headerLine) + ")");
+      found = int(i);
     }
+    return found;
+  }
+
+  void findVerticesAndFaces() {
+    vertexElement_ = uniqueElement("vertex");
+    faceElement_ = uniqueElement("face");
     // Triangle strips where a file has no faces (older exporters, the Stanford scans' tools).
-    for (size_t i = 0; i < elements_.size() && faceElement_ < 0; ++i)
-      if (elements_[i].name == "tristrips") faceElement_ = int(i), faceIsStrip_ = true;
+    if (const int strips = uniqueElement("tristrips"); strips >= 0) {
+      if (faceElement_ >= 0)
+        headerError(elements_[size_t(strips)].headerLine, "a 'tristrips' element besides the 'face' element on line " +
+                                                              std::to_string(elements_[size_t(faceElement_)].headerLine) +
+                                                              ": only one of them can be read");
+      faceElement_ = strips;
+      faceIsStrip_ = true;
+    }
     if (faceElement_ >= 0 && vertexElement_ < 0) throwInputError(path_ + ": a face element but no vertex element");
     if (faceElement_ >= 0 && faceElement_ < vertexElement_)
       throwInputError(path_ + ": the face element comes before the vertex element; this reader streams the faces, "
@@ -288,6 +306,7 @@ class PlyParser final : public IndexedMeshParser {
         const PlyProperty& p = v.properties[k];
         for (int a = 0; a < 3; ++a)
           if (!p.isList && p.name.size() == 1 && p.name[0] == char('x' + a)) {
+            if (axisProperty_[a] >= 0) duplicateProperty(v, p.name);
             axisProperty_[a] = int(k);
             axisOffset_[a] = offset;
           }
@@ -299,10 +318,17 @@ class PlyParser final : public IndexedMeshParser {
     if (faceElement_ >= 0) {
       const PlyElement& f = elements_[size_t(faceElement_)];
       for (size_t k = 0; k < f.properties.size(); ++k)
-        if (f.properties[k].isList && (f.properties[k].name == "vertex_indices" || f.properties[k].name == "vertex_index"))
+        if (f.properties[k].isList && (f.properties[k].name == "vertex_indices" || f.properties[k].name == "vertex_index")) {
+          if (indexProperty_ >= 0) duplicateProperty(f, "vertex_indices' or 'vertex_index");
           indexProperty_ = int(k);
+        }
       if (indexProperty_ < 0) throwInputError(path_ + ": the face element has no vertex_indices list");
     }
+  }
+
+  // Which of two would be meant cannot be told.
+  [[noreturn]] void duplicateProperty(const PlyElement& e, const std::string& name) const {
+    headerError(e.headerLine, "element '" + e.name + "' has more than one property '" + name + "'");
   }
 
   // --- binary ----------------------------------------------------------------

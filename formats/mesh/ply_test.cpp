@@ -288,3 +288,52 @@ TEST(PlyReader, ARecordThatBeginsMidLineSaysSo) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(PlyReader, ASecondVertexOrFaceElementOrATwiceNamedPropertyIsAnError) {
+  // Only one of each would be read: the other's records (or values) would be lost without a word.
+  const std::string xyz = "property float x\nproperty float y\nproperty float z\n";
+  const std::string list = "property list uchar int vertex_indices\n";
+  const std::string vertices = "0 0 0\n1 0 0\n1 1 0\n0 1 0\n";
+  const std::string twoFaces = writeFile("two-faces.ply", "ply\nformat ascii 1.0\nelement vertex 4\n" + xyz + "element face 1\n" +
+                                                             list + "element face 1\n" + list + "end_header\n" + vertices +
+                                                             "3 0 1 2\n3 0 2 3\n");
+  EXPECT_NE(streamError(twoFaces).find("two-faces.ply:9: a second 'face' element (the first is on line 7)"), std::string::npos)
+      << streamError(twoFaces);
+  const std::string twoVertices = writeFile("two-vertices.ply", "ply\nformat ascii 1.0\nelement vertex 3\n" + xyz +
+                                                                   "element vertex 1\n" + xyz + "element face 1\n" + list +
+                                                                   "end_header\n" + vertices + "4 0 1 2 3\n");
+  EXPECT_NE(readMeshError(twoVertices).find("two-vertices.ply:7: a second 'vertex' element"), std::string::npos)
+      << readMeshError(twoVertices);
+  const std::string facesAndStrips =
+      writeFile("faces-and-strips.ply", "ply\nformat ascii 1.0\nelement vertex 4\n" + xyz + "element face 1\n" + list +
+                                            "element tristrips 1\nproperty list int int vertex_indices\nend_header\n" +
+                                            vertices + "3 0 1 2\n4 0 1 3 2\n");
+  EXPECT_NE(streamError(facesAndStrips).find("faces-and-strips.ply:9: a 'tristrips' element besides the 'face' element on line 7"),
+            std::string::npos)
+      << streamError(facesAndStrips);
+  const std::string twoX = writeFile("two-x.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n" + xyz +
+                                                     "element face 1\n" + list + "end_header\n0 5 0 0\n1 6 0 0\n1 7 1 0\n3 0 1 2\n");
+  EXPECT_NE(streamError(twoX).find("two-x.ply:3: element 'vertex' has more than one property 'x'"), std::string::npos)
+      << streamError(twoX);
+  const std::string twoLists =
+      writeFile("two-lists.ply", "ply\nformat ascii 1.0\nelement vertex 4\n" + xyz + "element face 1\n" + list +
+                                     "property list uchar int vertex_index\nend_header\n" + vertices + "3 0 1 2 3 0 2 3\n");
+  EXPECT_NE(streamError(twoLists).find("two-lists.ply:7: element 'face' has more than one property 'vertex_indices' or "
+                                       "'vertex_index'"),
+            std::string::npos)
+      << streamError(twoLists);
+}
+
+TEST(PlyReader, BinaryDataWhereTextBelongsIsRefusedAtOnce) {
+  // A file of zeros (a sparse file, a disk error) has no line end: it must fail at its first bytes, not after reading them all.
+  const std::string zeros = writeFile("zeros.ply", std::string(size_t{1} << 20, '\0'));
+  EXPECT_NE(streamError(zeros).find("zeros.ply:1: a NUL byte: binary data, not text"), std::string::npos) << streamError(zeros);
+  const std::string inHeader = writeFile("nul-header.ply", "ply\nformat ascii 1.0\ncomment a\rcomment b\r" + std::string(1, '\0') + "\nend_header\n");
+  EXPECT_NE(streamError(inHeader).find("nul-header.ply:5: a NUL byte"), std::string::npos) << streamError(inHeader);
+}
+
+}  // namespace svodag
