@@ -2,6 +2,8 @@
 
 // readMesh() on top of the per-format readers, and the mesh utilities.
 #include <algorithm>
+#include <cmath>
+#include <sstream>
 
 #include "core/error.h"
 #include "formats/file_io.h"
@@ -26,8 +28,17 @@ void writeBinaryPly(const TriangleMesh& mesh, const std::string& path) {
                              "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
                              std::to_string(mesh.triangles.size()) + "\nproperty list uchar uint vertex_indices\nend_header\n";
   out.write(header.data(), header.size());
-  for (const auto& v : mesh.vertices) {
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    const Point3& v = mesh.vertices[i];
     const float f[3] = {float(v[0]), float(v[1]), float(v[2])};
+    // A finite coordinate past float's range would be written as infinity, which no reader takes back.
+    for (int a = 0; a < 3; ++a)
+      if (std::isinf(f[a]) && std::isfinite(v[a])) {
+        std::ostringstream value;
+        value << v[a];
+        throw Error(ErrorKind::Input, path + ": vertex " + std::to_string(i) + ": coordinate " + value.str() +
+                                          " is past the range of float32 (about 3.4e38), which binary PLY is written in");
+      }
     out.write(f, sizeof f);
   }
   for (const auto& t : mesh.triangles) {

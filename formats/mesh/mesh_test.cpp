@@ -85,3 +85,25 @@ TEST(Mesh, ErrorsNameTheFileAndThePlace) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+TEST(Mesh, ACoordinatePastFloatRangeIsRefusedNotWrittenAsInfinity) {
+  TriangleMesh mesh;
+  mesh.vertices = {{0, 0, 0}, {1, 0, 0}, {0, -1e308, 0}};
+  mesh.triangles = {{0, 1, 2}};
+  const std::string path = writeFile("past-float.ply", "");
+  std::filesystem::remove(path);
+  try {
+    writeBinaryPly(mesh, path);
+    FAIL() << "written";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_NE(std::string(e.what()).find("past-float.ply: vertex 2: coordinate -1e+308 is past the range of float32"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
+}
+
+}  // namespace svodag
