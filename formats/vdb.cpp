@@ -1,5 +1,6 @@
 #include "formats/vdb.h"
 
+#include <nlohmann/json.hpp>
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
@@ -414,6 +415,9 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
         if (!in.value(depth) || !in.value(out.transform.voxelSize) || !in.value(out.transform.origin[0]) ||
             !in.value(out.transform.origin[1]) || !in.value(out.transform.origin[2]) || !in.text(out.gridName))
           break;
+        // The name is the file's bytes, and goes into the DAG's JSON metadata: bad UTF-8 becomes U+FFFD.
+        out.gridName = nlohmann::json::parse(nlohmann::json(out.gridName).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
+                           .get<std::string>();
         if (depth < kMinDepth || depth > kMaxDepth) fault = "depth " + std::to_string(depth);
         out.voxels.depth = depth;
         haveHeader = true;

@@ -43,7 +43,7 @@ uint64_t vdbGridBytes(const DagView& dag, VdbGridType type);
 struct ImportedVolume {
   VoxelSet voxels;
   WorldTransform transform;
-  std::string gridName;
+  std::string gridName;  // as UTF-8: a byte of the file's name that is not is U+FFFD
 };
 
 // Takes the active voxels (and active tiles) of one grid of any standard

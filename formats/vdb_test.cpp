@@ -47,6 +47,19 @@ Dag isolatedBricks() {
 
 }  // namespace
 
+TEST(Vdb, AGridNameThatIsNotUtf8IsImportedAsValidUtf8) {
+  // The name goes into the DAG's JSON metadata; a byte 0x80 there was an exception, exit 70.
+  const VoxelSet set = testing::randomSurfaceVoxels(4, 5);
+  const std::string path = scratch("bad-name.vdb"), output = scratch("bad-name.svdag");
+  exportVdb(set, WorldTransform{{0, 0, 0}, 1}, path, std::string("a\x80" "b\xff", 4));
+  const ImportedVolume back = importVdb(path, std::nullopt, kImportMemory);
+  EXPECT_EQ(back.gridName, "a\xef\xbf\xbd" "b\xef\xbf\xbd");
+  EXPECT_EQ(writeImportedVolume(back, path, output), set.voxelCount());
+  EXPECT_NE(SvdagFile::open(output).contents().metadataJson.find("\"openvdb_grid\":\"a\xef\xbf\xbd" "b"), std::string::npos);
+  std::filesystem::remove(path);
+  std::filesystem::remove(output);
+}
+
 TEST(Vdb, ExportThenImportGivesTheSameVoxelsAndTransform) {
   const VoxelSet set = testing::randomSurfaceVoxels(7, 3);
   const WorldTransform transform{{500000.25, 5000000.5, -12.0}, 0.001};
