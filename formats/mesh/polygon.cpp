@@ -36,6 +36,12 @@ class EarClipper {
   EarClipper(const std::vector<Point2>& q, PolygonTriangulation& result) : q_(q), result_(result) {}
 
   void run() {
+    runClipping();
+    result_.work = work_;
+  }
+
+ private:
+  void runClipping() {
     const auto n = static_cast<uint32_t>(q_.size());
     prev_.assign(n, 0);
     next_.assign(n, 0);
@@ -88,7 +94,6 @@ class EarClipper {
     for (uint32_t k = next_[cur]; next_[k] != cur; k = next_[k]) result_.triangles.push_back({cur, k, next_[k]});
   }
 
- private:
   void markReflex(uint32_t i) {
     const bool reflex = turn(q_[prev_[i]], q_[i], q_[next_[i]]) <= 0;
     if (reflex && !reflex_[i]) reflexList_.push_back(i);
@@ -100,10 +105,12 @@ class EarClipper {
     ++work_;
     if (turn(q_[a], q_[b], q_[c]) <= 0) return false;
     for (uint32_t r : reflexList_) {
+      // Counted before any skip: corners skipped because they sit on the
+      // ear's own (a flower's shared centre) cost as much, and went uncounted.
+      ++work_;
       if (removed_[r] || !reflex_[r] || r == a || r == b || r == c) continue;
       const Point2& p = q_[r];
       if (p == q_[a] || p == q_[b] || p == q_[c]) continue;
-      ++work_;
       // On the ear's boundary counts as inside: the diagonal a-c must not touch the outline.
       if (turn(q_[a], q_[b], p) >= 0 && turn(q_[b], q_[c], p) >= 0 && turn(q_[c], q_[a], p) >= 0) return false;
     }
@@ -160,6 +167,7 @@ void triangulatePolygon(uint64_t count, const std::function<const Point3&(uint64
   result.fan = true;
   result.triangles.clear();
   result.nonPlanar = result.selfIntersecting = result.tooLarge = false;
+  result.work = 0;
   if (count <= 3) return;
 
   // Newell's normal, from differences to corner 0 (exact-ish far from the origin).

@@ -29,6 +29,9 @@ struct PolygonTriangulation {
   // A concave polygon too large to ear-clip within kMaxEarClipWork; nothing
   // is in `triangles` and the caller reports the face.
   bool tooLarge = false;
+  // Ear tests and turns taken (each corner an ear test walks past counts):
+  // what kMaxEarClipWork bounds.
+  uint64_t work = 0;
 };
 
 inline constexpr double kNonPlanarTolerance = 1e-4;

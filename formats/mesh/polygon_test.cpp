@@ -206,3 +206,40 @@ TEST(Polygon, ConcaveFacesVoxelizeAsTheirTrianglesDrawnByHand) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+namespace {
+
+// K petals (P, A_i, B_i) that all touch at one centre P, the outline
+// started at A_1 so that the fan from corner 0 does not cover it.
+std::vector<Point3> flower(int petals) {
+  std::vector<Point3> corners;
+  const double pi = std::acos(-1.0);
+  for (int i = 0; i < petals; ++i) {
+    const double t = 2 * pi * i / petals, d = 0.8 * pi / petals;
+    corners.push_back({0, 0, 0});
+    corners.push_back({std::cos(t - d), std::sin(t - d), 0});
+    corners.push_back({std::cos(t + d), std::sin(t + d), 0});
+  }
+  std::rotate(corners.begin(), corners.begin() + 1, corners.end());
+  return corners;
+}
+
+}  // namespace
+
+TEST(Polygon, CornersOnTheEarAreCountedAsWorkSoAFlowerIsBoundedToo) {
+  // Every petal's ear test walked the other petals' copies of the centre
+  // and skipped them uncounted: 1.2 M corners (a 40 MB OBJ) ran past 2
+  // minutes under the bound; counted, it is refused in 2 s.
+  const PolygonTriangulation small = triangulated(flower(500));
+  EXPECT_FALSE(small.tooLarge);
+  // Every corner walked past counts: 878 739 steps, of which 627 988 were counted before.
+  EXPECT_EQ(small.work, 878739u);
+  EXPECT_EQ(small.triangles.size(), 3u * 500 - 2);
+  const PolygonTriangulation large = triangulated(flower(12000));
+  EXPECT_TRUE(large.tooLarge);
+  EXPECT_TRUE(large.triangles.empty());
+}
+
+}  // namespace svodag
