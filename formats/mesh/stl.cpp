@@ -35,7 +35,7 @@ bool equalsIgnoringCase(std::string_view word, std::string_view lower) {
 
 // Many binary files also begin with "solid", so the size decides first: a
 // binary file is exactly its header and its records. Failing that, "solid"
-// and no control bytes early on say ASCII - which keeps a truncated binary
+// (or "facet") and no control bytes early on say ASCII - which keeps a truncated binary
 // file with a "solid" header reported as truncated rather than as bad text
 // (its triangle count and zero normals are full of NUL bytes).
 bool isBinaryStl(const MappedFile& file) {
@@ -43,7 +43,10 @@ bool isBinaryStl(const MappedFile& file) {
       kHeaderBytes + kRecordBytes * uint64_t{loadLittleUint32(file.begin() + 80)} == file.size())
     return true;
   const char* p = text::skipSpace(file.begin(), file.end());
-  if (file.end() - p < 5 || !equalsIgnoringCase(std::string_view(p, 5), "solid")) return true;
+  // Some writers leave out the "solid" line, and start at the first facet.
+  if (file.end() - p < 5 ||
+      !(equalsIgnoringCase(std::string_view(p, 5), "solid") || equalsIgnoringCase(std::string_view(p, 5), "facet")))
+    return true;
   const char* probeEnd = file.begin() + std::min<uint64_t>(file.size(), 512);
   return std::any_of(file.begin(), probeEnd, [](char c) {
     const auto u = static_cast<unsigned char>(c);

@@ -144,3 +144,18 @@ TEST(StlReader, TrailingBytesPastTheDeclaredTrianglesAreAnError) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(StlReader, AsciiWithoutTheSolidLineIsReadAsAscii) {
+  // It was taken for binary: "truncated ... (the header declares 1701011814 triangles)".
+  const std::string facet = "facet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 1 0\n endloop\nendfacet\n";
+  const std::string path = writeFile("no-solid.stl", facet + facet);
+  const std::vector<Triangle> triangles = streamAll(path);
+  ASSERT_EQ(triangles.size(), 2u);
+  EXPECT_EQ(triangles[1].v[1], (Point3{1, 0, 0}));
+}
+
+}  // namespace svodag
