@@ -47,6 +47,7 @@ class ObjParser final : public IndexedMeshParser {
         return Item::Polygon;
       }
     }
+    file_.throwIfChanged();  // grown or rewritten while read: what was read is not the file
     return Item::End;
   }
 

@@ -55,6 +55,7 @@ class OffParser final : public IndexedMeshParser {
       return Item::Polygon;
     }
     if (!checkedEnd_) checkNothingFollows();
+    file_.throwIfChanged();  // grown or rewritten while read: what was read is not the file
     return Item::End;
   }
 

@@ -154,6 +154,7 @@ class PlyParser final : public IndexedMeshParser {
     for (;;) {
       if (current_ >= elements_.size()) {
         if (!checkedEnd_) checkNothingFollows();
+        file_.throwIfChanged();  // grown or rewritten while read: what was read is not the file
         return Item::End;
       }
       const PlyElement& element = elements_[current_];

@@ -1,5 +1,7 @@
 #include "formats/mesh/triangle_stream.h"
 
+#include <chrono>
+
 #include "formats/mesh/mesh_test_support.h"
 #include "formats/mesh/readers.h"
 
@@ -101,6 +103,39 @@ TEST(TriangleStream, BatchesOfSevenFromAHundredAcrossPolygons) {
   EXPECT_EQ(sizes, expected);
   EXPECT_EQ(flat(all), flat(trianglesOf(readMesh(path))));
   EXPECT_EQ(stream->next(batch, 7), 0u) << "stays at the end";
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(TriangleStream, AFileThatGrowsWhileReadIsAnErrorInEveryFormat) {
+  // The mapping holds the size at opening: lines appended later were lost
+  // without a word by OBJ, OFF and PLY (STL and Draco checked already).
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"grow.obj", objOf(kVertices, kPolygons)},
+      {"grow.off", "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n" + referenceBody()},
+      {"grow.ply", referencePly()},
+      {"grow.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\n"}};
+  for (const auto& [name, text] : files) {
+    const std::string path = writeFile(name, text);
+    auto stream = openTriangleStream(path);
+    std::vector<Triangle> part;
+    ASSERT_EQ(stream->next(part, 1), 1u) << name;
+    std::ofstream(path, std::ios::binary | std::ios::app) << "\n\n";
+    // A modification time a second on, as a later write has on any file system.
+    std::filesystem::last_write_time(path, std::filesystem::last_write_time(path) + std::chrono::seconds(1));
+    try {
+      while (stream->next(part, 64) > 0) {
+      }
+      ADD_FAILURE() << name << ": read to the end without an error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Io) << name;
+      EXPECT_NE(std::string(e.what()).find(name + ": the file changed"), std::string::npos) << e.what();
+    }
+  }
 }
 
 }  // namespace svodag
