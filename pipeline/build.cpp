@@ -1,4 +1,5 @@
 #include "pipeline/build.h"
+#include "pipeline/json_text.h"
 
 #include <fcntl.h>
 #include <sys/file.h>
@@ -190,7 +191,7 @@ std::string buildMetadata(const BuildOptions& options, const std::vector<SourceF
       {"parameters", {{"depth", depth}, {"mode", options.mode}, {"fill", options.fill}, {"voxel_size", transform.voxelSize}}},
       {"statistics", {{"triangles", triangles}, {"skipped_triangles", skipped}, {"voxels", voxels}}},
   };
-  return meta.dump();
+  return jsonText(meta);
 }
 
 // --depth or --voxel-size, and a voxel size that is a size: NaN, negative or
@@ -269,7 +270,7 @@ std::string manifestJson(const std::vector<InputFile>& inputs, const std::vector
                      {"bytes", inputs[i].bytes()},
                      {"mtime_ns", inputs[i].mtimeNs()},
                      {"xxh3", hex64(checksums[i])}});
-  return nlohmann::json{{"svodag_work", 1},
+  return jsonText(nlohmann::json{{"svodag_work", 1},
                         {"inputs", files},
                         {"parameters",
                          {{"depth", o.depth},
@@ -278,8 +279,8 @@ std::string manifestJson(const std::vector<InputFile>& inputs, const std::vector
                           {"fill", o.fill},
                           {"skip_bad", o.skipBad},
                           {"strict", o.strict},
-                          {"tile_depth", tileDepth}}}}
-      .dump(2);
+                          {"tile_depth", tileDepth}}}},
+                  2);
 }
 
 // The file's text; "" when it does not exist. Any other failure is an error:
@@ -993,12 +994,12 @@ BuildReport build(const BuildOptions& options) {
     report.tiles = jobs.size();
     // Tile t is built by shard t mod N of `svodag tile --shard I/N`.
     checkUnchanged(inputs, work);
-    writeText(work.root() + "/plan.json", nlohmann::json{{"tile_jobs", report.tiles}, {"depth", depth}, {"tile_depth", tileDepth},
-                                                          {"inputs", goodPaths}, {"tiles", jobs}}
-                                              .dump() + "\n");
+    writeText(work.root() + "/plan.json", jsonText(nlohmann::json{{"tile_jobs", report.tiles}, {"depth", depth}, {"tile_depth", tileDepth},
+                                                          {"inputs", goodPaths}, {"tiles", jobs}}) +
+                                              "\n");
     report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.peakResidentBytes = currentMemoryUse().peak;
-    progress.finish(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}.dump());
+    progress.finish(jsonText(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}));
     return report;
   }
   const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report);
@@ -1010,11 +1011,10 @@ BuildReport build(const BuildOptions& options) {
   cleanUpWork(work, defaultWork, options.keepWork);
   report.peakResidentBytes = currentMemoryUse().peak;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  progress.finish(nlohmann::json{{"output", options.output}, {"triangles", report.triangles}, {"depth", depth}, {"tile_depth", tileDepth},
+  progress.finish(jsonText(nlohmann::json{{"output", options.output}, {"triangles", report.triangles}, {"depth", depth}, {"tile_depth", tileDepth},
                                  {"voxels", report.voxels}, {"svo_nodes", report.svoNodes}, {"dag_nodes", report.dagNodes},
                                  {"file_bytes", report.fileBytes}, {"tiles", report.tiles}, {"tiles_reused", report.tilesReused},
-                                 {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}
-                      .dump());
+                                 {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}));
   return report;
 }
 
@@ -1184,10 +1184,9 @@ BuildReport buildShard(const ShardOptions& s) {
   tileStage(c, *bins, p.report);
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  progress.finish(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
+  progress.finish(jsonText(nlohmann::json{{"work", s.workDir}, {"shard", s.shard}, {"shards", s.shards}, {"tiles", p.report.tiles},
                                  {"tiles_built", p.report.tilesBuilt},
-                                 {"tiles_reused", p.report.tileJobsReused}, {"voxels", p.report.voxels}}
-                      .dump());
+                                 {"tiles_reused", p.report.tileJobsReused}, {"voxels", p.report.voxels}}));
   return p.report;
 }
 
@@ -1216,9 +1215,8 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   if (!m.keepWork) p.work->removeArtifacts();
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  progress.finish(nlohmann::json{{"output", m.output}, {"voxels", p.report.voxels}, {"dag_nodes", p.report.dagNodes},
-                                 {"file_bytes", p.report.fileBytes}, {"tiles", p.report.tiles}}
-                      .dump());
+  progress.finish(jsonText(nlohmann::json{{"output", m.output}, {"voxels", p.report.voxels}, {"dag_nodes", p.report.dagNodes},
+                                 {"file_bytes", p.report.fileBytes}, {"tiles", p.report.tiles}}));
   return p.report;
 }
 
@@ -1230,7 +1228,7 @@ uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vd
       {"parameters", {{"depth", volume.voxels.depth}, {"voxel_size", volume.transform.voxelSize}, {"openvdb_grid", volume.gridName}}},
       {"statistics", {{"voxels", volume.voxels.voxelCount()}}},
   };
-  writeVoxels(output, volume.voxels, volume.transform, meta.dump(), nullptr);
+  writeVoxels(output, volume.voxels, volume.transform, jsonText(meta), nullptr);
   return volume.voxels.voxelCount();
 }
 

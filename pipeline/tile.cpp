@@ -1,4 +1,5 @@
 #include "pipeline/tile.h"
+#include "pipeline/json_text.h"
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -43,7 +44,7 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
                                {"grid_depth", grid.depth}, {"tile_depth", grid.tileDepth}};
   // Unflushed: a rerun checks the tile against its journal checksum anyway,
   // and a flush per tile costs more than many tiles take to build.
-  outcome.headerChecksum = writeSvdag(path, dag.view(), tileTransform, meta.dump(), {.flushToDisk = false, .afterSection = {}, .beforeRename = {}});
+  outcome.headerChecksum = writeSvdag(path, dag.view(), tileTransform, jsonText(meta), {.flushToDisk = false, .afterSection = {}, .beforeRename = {}});
   outcome.fileBytes = std::filesystem::file_size(path);
   return outcome;
 }

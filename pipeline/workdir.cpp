@@ -1,4 +1,5 @@
 #include "pipeline/workdir.h"
+#include "pipeline/json_text.h"
 
 #include <algorithm>
 
@@ -198,18 +199,18 @@ void diff(const nlohmann::json& before, const nlohmann::json& now, const std::st
   if (before.is_object() && now.is_object()) {
     for (auto it = before.begin(); it != before.end(); ++it) {
       const std::string key = where.empty() ? it.key() : where + "." + it.key();
-      if (!now.contains(it.key())) out += key + ": " + it.value().dump() + " before, absent now\n";
+      if (!now.contains(it.key())) out += key + ": " + jsonText(it.value()) + " before, absent now\n";
       else diff(it.value(), now[it.key()], key, out);
     }
     for (auto it = now.begin(); it != now.end(); ++it)
-      if (!before.contains(it.key())) out += (where.empty() ? it.key() : where + "." + it.key()) + ": absent before, " + it.value().dump() + " now\n";
+      if (!before.contains(it.key())) out += (where.empty() ? it.key() : where + "." + it.key()) + ": absent before, " + jsonText(it.value()) + " now\n";
     return;
   }
   if (before.is_array() && now.is_array() && before.size() == now.size()) {
     for (size_t i = 0; i < before.size(); ++i) diff(before[i], now[i], where + "[" + std::to_string(i) + "]", out);
     return;
   }
-  if (before != now) out += where + ": " + before.dump() + " before, " + now.dump() + " now\n";
+  if (before != now) out += where + ": " + jsonText(before) + " before, " + jsonText(now) + " now\n";
 }
 
 }  // namespace

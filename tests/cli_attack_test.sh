@@ -201,4 +201,13 @@ wait "$pid" || code=$?
 ls "$work" | grep -q "twice.svdag.tmp" && fail "the refused write left its temporary file"
 expect 0 "twice.svdag: 303 triangles .* at depth 6" build "$work/soup.obj" -o "$work/twice.svdag" --depth 6 --work "$work/wa" --force
 
+# A file name is bytes, not UTF-8: the build's metadata, manifest and progress
+# lines carry it with U+FFFD in place of bytes that are not UTF-8 (an
+# exception from the JSON writer before: exit 70).
+odd="$work/bad$(printf '\x80')name.obj"
+cp "$work/cube.obj" "$odd"
+expect 0 "odd.svdag: 12 triangles" build "$odd" -o "$work/odd.svdag" --depth 5
+"$svodag" info "$work/odd.svdag" | grep -q "bad$(printf '\xef\xbf\xbd')name.obj" || fail "the metadata does not name the input with U+FFFD"
+expect 0 "odd2.svdag: 12 triangles" build "$odd" -o "$work/odd2.svdag" --depth 5 --work "$work/odd.work" --progress json
+
 echo "cli_attack_test: ok"
