@@ -77,9 +77,10 @@ std::string WorkDir::foreignEntry() const {
   // What each folder of a work directory holds; temporaries (NAME.tmp-HOST-PID) anywhere.
   auto own = [](const std::string& folder, const std::string& name) {
     if (name.find(".tmp-") != std::string::npos) return true;
-    if (folder.empty())
-      return name == "lock" || name == "journal" || name == "manifest.json" || name == "plan.json" || name == "bins" || name == "tiles" ||
-             name == "levels" || name.starts_with("journal.shard-") || name.starts_with("svodag-vertices-");
+    // At the top only what the clean-up removes by its name matters: the
+    // journals, and the folders checked below. Other entries stay untouched
+    // (deploy/slurm/submit.sh keeps its scripts and logs in slurm/).
+    if (folder.empty()) return !name.starts_with("journal") || name == "journal" || name.starts_with("journal.shard-");
     if (folder == "bins") return name.starts_with("triangles.bin");
     if (folder == "tiles")
       return name.size() == 16 + 6 && name.ends_with(".svdag") && name.find_first_not_of("0123456789abcdef") == 16;

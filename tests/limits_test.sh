@@ -65,7 +65,7 @@ grep -q "(188 reused)" "$dir/err" || fail "the build with a larger --max-disk di
 cmp -s "$dir/disk.svdag" "$dir/reference.svdag" || fail "the build continued past --max-disk differs from the reference"
 # Bins and one tile from a run stopped by --max-voxels; the next tiles pass 8500000 bytes.
 "$svodag" "${args[@]}" -o "$dir/tile.svdag" --work "$dir/tile.work" --max-voxels 1000 2>/dev/null && fail "--max-voxels 1000 did not stop the build"
-expect 7 "svodag: error: the build exceeded its limit of 8500000 bytes in its work directory at tile 324 (it holds 8500386 bytes; its finished work is kept: run it again with a larger --max-disk to continue)" \
+expect 7 "svodag: error: the build exceeded its limit of 8500000 bytes in its work directory at tile 268 (it holds 8502043 bytes; its finished work is kept: run it again with a larger --max-disk to continue)" \
   "$svodag" "${args[@]}" -o "$dir/tile.svdag" --work "$dir/tile.work" --max-disk 8500000
 
 # --- free space: refused before the write, exit 5 -----------------------------
