@@ -20,3 +20,5 @@ add_dependencies(svodag svodag-vdb svodag-render)
 
 add_executable(svodag-serve svodag_serve.cpp)
 target_link_libraries(svodag-serve PRIVATE svodag_commands svodag::service svodag::pipeline CLI11::CLI11)
+# It runs svodag-render for previews and svodag for builds.
+add_dependencies(svodag-serve svodag-render svodag)

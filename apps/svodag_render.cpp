@@ -1,17 +1,23 @@
 // svodag-render: `svodag render`, which writes the picture through
 // OpenImageIO. svodag runs it in its own place for that command, with the
 // same arguments (apps/commands.h), so that only this command loads
-// OpenImageIO.
+// OpenImageIO. svodag-serve runs its `preview` command in a child process
+// for each preview it renders (service/README.md), so that a DAG that
+// changes under the trace, or any fault of the render, ends this process
+// and never the server.
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
 
 #include "apps/commands.h"
+#include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/svdag.h"
 #include "render/image_file.h"
 #include "render/render.h"
 #include "render/trace.h"
+#include "service/server.h"  // kPreviewChangedExit
 
 using namespace svodag;
 
@@ -48,6 +54,54 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   return 0;
 }
 
+// What svodag-serve asks for: the DAG on descriptor `fd` (the one its
+// catalogue validated, inherited), called `name` in errors; `checksum` is
+// the header checksum the catalogue saw. Prints "rays R steps S" on stdout.
+struct PreviewCommand {
+  CLI::App* command = nullptr;
+  int fd = -1;
+  std::string name, checksum, out;
+  int width = 512, height = 512;
+  double azimuth = 35, elevation = 20;
+};
+
+void addPreviewCommand(CLI::App& app, PreviewCommand& c) {
+  c.command = app.add_subcommand("preview", "for svodag-serve: the preview of a DAG on an inherited descriptor");
+  c.command->add_option("--fd", c.fd, "the descriptor of the .svdag file")->required();
+  c.command->add_option("--name", c.name, "what errors call the file")->required();
+  c.command->add_option("--checksum", c.checksum, "its header checksum when it was validated (16 hex digits)")->required();
+  c.command->add_option("-o,--output", c.out, "the .png, replaced if it exists")->required();
+  c.command->add_option("--width", c.width);
+  c.command->add_option("--height", c.height);
+  c.command->add_option("--azimuth", c.azimuth);
+  c.command->add_option("--elevation", c.elevation);
+}
+
+int runPreview(const PreviewCommand& c) {
+  const SvdagFile file = SvdagFile::openDescriptor(c.fd, c.name);
+  // Changed in place since the catalogue validated it: its picture must not
+  // be cached under the checksum of the bytes it replaced.
+  if (hex64(file.contents().headerChecksum) != c.checksum) {
+    std::fprintf(stderr, "svodag: error: %s: changed since it was validated\n", c.name.c_str());
+    return service::kPreviewChangedExit;
+  }
+  crashPoint("preview-traced");  // tests change or kill the renderer here, between validation and trace
+  const auto tracer = makeDagTracer(file.contents().dag);
+  Scene scene;
+  scene.width = c.width, scene.height = c.height;
+  scene.camera.azimuthDegrees = c.azimuth, scene.camera.elevationDegrees = c.elevation;
+  scene.threads = 1;
+  // No deeper than a pixel: the cost is the picture's, not the DAG's
+  // (a 1.7 KB DAG of depth 21 took 72 steps a ray to its voxels, 4 so).
+  scene.lodPixels = 1;
+  RenderStats stats;
+  const Image image = render(*tracer, file.contents().transform, scene, &stats);
+  file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
+  writeImage(image, c.out);
+  std::printf("rays %llu steps %llu\n", static_cast<unsigned long long>(stats.rays()), static_cast<unsigned long long>(stats.steps));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -55,8 +109,11 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   RenderCommand c;
   addRenderCommand(app, c);
+  PreviewCommand preview;
+  addPreviewCommand(app, preview);
   if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
   try {
+    if (preview.command->parsed()) return runPreview(preview);
     return runRender(c.in, c.out, c.defaults, c.viewOptionsGiven(), c.threads, c.layout, c.force);
   } catch (...) {
     return reportFailure();

@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
   CLI::App app{"svodag-serve: serves .svdag files over HTTP and builds new ones"};
   svodag::service::ServerConfig server;
   svodag::service::RunnerConfig runner;
-  std::string tokenFile, maxUpload = "1G";
+  std::string tokenFile, maxUpload = "1G", previewMemory = "2G";
   app.add_option("--root", server.root, "the DAGs (ROOT/ID.svdag); jobs, uploads and work directories live in it too")->required();
   app.add_option("--inputs", server.inputs, "meshes that POST /v1/builds may name (paths relative to this folder)");
   app.add_option("--host", server.host, "IPv4 address to listen on (default 127.0.0.1)");
@@ -64,6 +64,12 @@ int main(int argc, char** argv) {
   app.add_flag("--reuse-port", server.reusePort, "share the port with other servers (SO_REUSEPORT: the kernel splits the connections); without it a port in use is an error");
   app.add_option("--threads", server.threads, "HTTP threads (default 2)");
   app.add_option("--max-previews", server.maxPreviewFiles, "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
+  app.add_option("--preview-time-limit", server.previewTimeLimitSeconds,
+                 "seconds one preview's renderer may run before it is killed and the preview fails 500 (default " +
+                     std::to_string(server.previewTimeLimitSeconds) + "; 0: no limit)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--preview-memory", previewMemory, "address space one preview's renderer may take beyond the DAG's bytes (default 2G)");
+  app.add_option("--svodag-render", server.renderBinary, "the svodag-render binary that renders previews (default: the one beside svodag-serve)");
   app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
   CLI11_PARSE(app, argc, argv);
   try {
@@ -76,12 +82,16 @@ int main(int argc, char** argv) {
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
     server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
+    server.previewMemoryBytes = svodag::parseByteSize(previewMemory, "--preview-memory");
     if (server.headerTimeoutSeconds < 1 || server.requestTimeoutSeconds < server.headerTimeoutSeconds)
       throw svodag::Error(svodag::ErrorKind::Usage, "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
     runner.root = server.root;
     if (runner.svodagBinary.empty()) runner.svodagBinary = svodag::siblingExecutable("svodag");
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
       throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
+    if (server.renderBinary.empty()) server.renderBinary = svodag::siblingExecutable("svodag-render");
+    if (::access(server.renderBinary.c_str(), X_OK) != 0)
+      throw svodag::Error(svodag::ErrorKind::Usage, server.renderBinary + ": cannot run it (give --svodag-render)");
 
     // Signals are taken by sigwait below, not by a handler.
     sigset_t stop;

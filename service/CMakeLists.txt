@@ -1,6 +1,7 @@
 # svodag-serve's library: names checked (paths), the DAGs under the root
 # (catalog), build jobs in SQLite run as child builds (jobs), HTTP (server,
-# libmicrohttpd only in server.cpp).
+# libmicrohttpd only in server.cpp). Previews are rendered by svodag-render in
+# a child process: the server never loads OpenImageIO.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(SQLite3 REQUIRED)
@@ -15,4 +16,4 @@ add_library(svodag_service
 add_library(svodag::service ALIAS svodag_service)
 target_link_libraries(svodag_service
   PUBLIC svodag::formats
-  PRIVATE svodag::render svodag::image PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)

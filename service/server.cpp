@@ -5,8 +5,13 @@
 #include <sys/socket.h>
 #include <fcntl.h>
 #include <microhttpd.h>
+#include <poll.h>
+#include <signal.h>
 #include <strings.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -27,11 +32,6 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
-#include "formats/file_io.h"
-#include "formats/svdag.h"
-#include "render/image_file.h"
-#include "render/render.h"
-#include "render/trace.h"
 #include "service/catalog.h"
 #include "service/http.h"
 #include "service/jobs.h"
@@ -145,6 +145,116 @@ bool constantTimeEqual(const std::string& a, const std::string& b) {
   unsigned char diff = 0;
   for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
   return diff == 0;
+}
+
+// What a preview's child process (svodag-render preview) came to.
+struct RenderOutcome {
+  enum Kind { Done, Changed, Failed, Died } kind = Failed;
+  std::string message;  // Failed: the renderer's error, naming the DAG; Died: why
+  uint64_t rays = 0, steps = 0;  // Done: what it traced
+};
+
+// Renders the preview of `dag` into `output` in a child process on the
+// descriptor the catalogue validated (inherited as descriptor 3), so that a
+// DAG rewritten under the trace, or any fault of the render, ends the child
+// and never the server. Bounded in time (killed past the limit) and in
+// address space (the DAG's mapping plus config.previewMemoryBytes).
+RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int width, int height, double azimuth,
+                            double elevation, const std::string& output) {
+  const auto number = [](double x) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.17g", x);  // exactly the value parsed from the request
+    return std::string(text);
+  };
+  std::vector<std::string> args = {config.renderBinary, "preview", "--fd", "3", "--name", dag.name, "--checksum", dag.checksum,
+                                   "--width", std::to_string(width), "--height", std::to_string(height),
+                                   "--azimuth", number(azimuth), "--elevation", number(elevation), "-o", output};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const rlim_t addressSpace = rlim_t(dag.bytes + config.previewMemoryBytes);
+  const int dagFd = dag.file->fd;
+  int pipeFds[2];
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throw Error(ErrorKind::Io, "cannot make a pipe for the renderer");
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(pipeFds[0]);
+    ::close(pipeFds[1]);
+    throw Error(ErrorKind::Io, "cannot start the renderer");
+  }
+  if (pid == 0) {
+    // Only async-signal-safe calls until exec: the server has threads.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // dies with the server
+    if (::getppid() != parent) ::_exit(127);
+    sigset_t none;
+    sigemptyset(&none);
+    ::sigprocmask(SIG_SETMASK, &none, nullptr);  // the server blocks SIGTERM and ignores SIGPIPE
+    ::signal(SIGPIPE, SIG_DFL);
+    ::dup2(pipeFds[1], 1);
+    ::dup2(pipeFds[1], 2);
+    const int devNull = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
+    ::dup2(devNull, 0);
+    if (dagFd == 3) ::fcntl(3, F_SETFD, 0);  // dup2 onto itself would keep close-on-exec
+    else ::dup2(dagFd, 3);
+    const rlimit limit{addressSpace, addressSpace};
+    ::setrlimit(RLIMIT_AS, &limit);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  ::close(pipeFds[1]);
+  // The child's stdout and stderr: its counts, or its error, in a few lines.
+  std::string text;
+  char chunk[4096];
+  using Clock = std::chrono::steady_clock;
+  const bool limited = config.previewTimeLimitSeconds > 0;
+  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(limited ? config.previewTimeLimitSeconds : 0);
+  bool timedOut = false;
+  for (;;) {
+    if (limited && !timedOut) {
+      const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now()).count();
+      pollfd ready{pipeFds[0], POLLIN, 0};
+      const int polled = left > 0 ? ::poll(&ready, 1, int(std::min<int64_t>(left, 60000))) : 0;
+      if (polled < 0 && errno == EINTR) continue;
+      if (polled == 0) {
+        if (Clock::now() < deadline) continue;
+        timedOut = true;
+        ::kill(pid, SIGKILL);
+        continue;
+      }
+    }
+    const ssize_t n = ::read(pipeFds[0], chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    if (text.size() < 65536) text.append(chunk, size_t(n));
+  }
+  ::close(pipeFds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  RenderOutcome outcome;
+  if (WIFSIGNALED(status)) {
+    outcome.kind = RenderOutcome::Died;
+    outcome.message = "the renderer failed (signal " + std::to_string(WTERMSIG(status)) +
+                      (timedOut ? ": past the preview time limit of " + std::to_string(config.previewTimeLimitSeconds) + " s)" : ")");
+    return outcome;
+  }
+  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 127;
+  unsigned long long rays = 0, steps = 0;
+  if (code == 0 && std::sscanf(text.c_str(), "rays %llu steps %llu", &rays, &steps) == 2) {
+    outcome.kind = RenderOutcome::Done;
+    outcome.rays = rays, outcome.steps = steps;
+  } else if (code == kPreviewChangedExit) {
+    outcome.kind = RenderOutcome::Changed;
+  } else {
+    // The last "svodag: error: " line is the renderer's own message.
+    static const std::string prefix = "svodag: error: ";
+    const size_t at = text.rfind(prefix);
+    const size_t end = at == std::string::npos ? at : text.find('\n', at);
+    outcome.message = at == std::string::npos ? "the renderer failed (exit " + std::to_string(code) + ")"
+                                              : text.substr(at + prefix.size(), end == std::string::npos ? end : end - at - prefix.size());
+  }
+  return outcome;
 }
 
 }  // namespace
@@ -519,29 +629,26 @@ struct Server::State {
       if (!std::filesystem::exists(path)) {
         try {
           std::filesystem::create_directories(dir);
-          // The descriptor the catalogue opened for this request, validated
-          // again as it is read: never the path, which may lead elsewhere by now.
+          // Rendered by a child on the descriptor the catalogue opened for
+          // this request (never the path, which may lead elsewhere by now),
+          // which validates it again as it is read.
           crashPoint("preview-render");  // tests change the file here
-          const SvdagFile file = SvdagFile::openDescriptor(dag.file->fd, dag.name);
+          const std::string rendering = dir + "/.rendering-" + std::to_string(::getpid()) + ".png";
+          const RenderOutcome outcome = renderInChild(config, dag, width, height, azimuth, elevation, rendering);
+          if (outcome.kind != RenderOutcome::Done) {
+            std::error_code ignored;
+            std::filesystem::remove(rendering, ignored);
+          }
           // Changed in place since the catalogue validated it: its picture
           // must not be cached under the checksum of the bytes it replaced.
-          if (hex64(file.contents().headerChecksum) != dag.checksum)
+          if (outcome.kind == RenderOutcome::Changed)
             return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " changed while its preview was rendered; try again",
                              {{"Retry-After", "1"}});
-          const auto tracer = makeDagTracer(file.contents().dag);
-          Scene scene;
-          scene.width = width, scene.height = height;
-          scene.camera.azimuthDegrees = azimuth, scene.camera.elevationDegrees = elevation;
-          scene.threads = 1;
-          // No deeper than a pixel: the cost is the picture's, not the DAG's
-          // (a 1.7 KB DAG of depth 21 took 72 steps a ray to its voxels, 4 so).
-          scene.lodPixels = 1;
-          RenderStats stats;
-          const Image image = render(*tracer, file.contents().transform, scene, &stats);
-          file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
-          writeImage(image, path);
-          previewRays += stats.rays();
-          previewSteps += stats.steps;
+          if (outcome.kind != RenderOutcome::Done)
+            return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: " + outcome.message);
+          std::filesystem::rename(rendering, path);
+          previewRays += outcome.rays;
+          previewSteps += outcome.steps;
           prunePreviews(dir, path);
         } catch (const std::exception& e) {
           return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());

@@ -11,6 +11,10 @@ namespace svodag::service {
 class Catalog;
 class JobRunner;
 
+// svodag-render preview's exit status when the DAG's checksum is no longer
+// the one the catalogue validated (the file was rewritten in place): 503.
+constexpr int kPreviewChangedExit = 75;
+
 struct ServerConfig {
   std::string root;    // the DAGs: ROOT/ID.svdag
   std::string inputs;  // meshes a build may name; "" : builds from uploads only
@@ -35,6 +39,12 @@ struct ServerConfig {
   // limit the least recently written go first.
   int maxPreviewFiles = 256;
   uint64_t maxPreviewBytes = uint64_t{256} << 20;
+  // Previews are rendered by this executable (svodag-render preview) in a
+  // child process, killed past the time limit (0: none) and bounded to the
+  // DAG's bytes plus previewMemoryBytes of address space (RLIMIT_AS).
+  std::string renderBinary;
+  int previewTimeLimitSeconds = 60;
+  uint64_t previewMemoryBytes = uint64_t{2} << 30;
 };
 
 class Server {

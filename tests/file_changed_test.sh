@@ -67,15 +67,25 @@ start_server() { # STOP_AT
 }
 status() { curl -s -o "$work/body" -w '%{http_code}' "$base$1"; }
 
-# held_request STOP_AT PATH FILE: GET PATH on a server held at STOP_AT, FILE
-# cut short meanwhile; the request must fail with 500 and say why.
+# held_request STOP_AT PATH FILE [renderer]: GET PATH on a server held at
+# STOP_AT (or its preview's renderer, a child, held there), FILE cut short
+# meanwhile; the request must fail with 500 and say why.
 held_request() {
   start_server "$1"
   status "$2" >"$work/code" &
-  local curl_pid=$!
-  wait_stopped "$pid"
+  local curl_pid=$! held=$pid
+  if [ "${4:-}" = renderer ]; then
+    held=
+    for _ in $(seq 600); do
+      held=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
+      [ -n "$held" ] && break
+      sleep 0.05
+    done
+    [ -n "$held" ] || fail "the server started no renderer"
+  fi
+  wait_stopped "$held"
   truncate -s 4096 "$3"
-  kill -CONT "$pid"
+  kill -CONT "$held"
   wait "$curl_pid"
   [ "$(cat "$work/code")" = 500 ] || fail "GET $2 with $3 cut short: $(cat "$work/code") $(cat "$work/body")"
   grep -q "the file changed or shrank while being read" "$work/body" || fail "its message: $(cat "$work/body")"
@@ -90,11 +100,14 @@ kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 pid=
 
-# Tracing: the catalogue's check is the first validation of traced.svdag,
-# the preview's own open the second; held there, the file is cut short
+# Tracing: the preview's renderer (a child of the server) validates the
+# file again; held after that, at preview-traced, the file is cut short
 # before it is traced.
-held_request svdag-validated:2 /v1/dags/traced/preview.png "$root/traced.svdag"
+held_request preview-traced:1 /v1/dags/traced/preview.png "$root/traced.svdag" renderer
 [ "$(status /v1/dags)" = 200 ] || fail "the listing after the preview: $(cat "$work/body")"
+kill -9 "$pid"
+wait "$pid" 2>/dev/null || true
+start_server none:1
 [ "$(status /v1/dags/keep/preview.png)" = 200 ] || fail "another DAG's preview: $(cat "$work/body")"
 kill -0 "$pid" || fail "the server died"
 echo "file_changed_test: ok"
