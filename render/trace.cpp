@@ -82,13 +82,17 @@ class HugePageWords {
 };
 
 // The .svdag levels in place: a reference is a word offset in an interior
-// level, then the leaf's mask.
+// level, then the leaf's mask. The file is mapped shared: one rewritten
+// under the trace may hold references validation never saw, so each word
+// read is kept within its level (out of bounds reads word 0 instead: a
+// wrong picture that the caller's throwIfChanged() voids, never a fault).
 class DagTree {
  public:
   using Ref = uint64_t;
   explicit DagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
-    for (size_t l = 0; l < dag.interior.size(); ++l) levels_[l] = dag.interior[l].data();
+    for (size_t l = 0; l < dag.interior.size(); ++l) levels_[l] = dag.interior[l].data(), words_[l] = dag.interior[l].size();
     leaves_ = dag.leaves.data();
+    leafCount_ = dag.leaves.size();
   }
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
@@ -98,15 +102,19 @@ class DagTree {
   }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    const uint32_t ref = levels_[size_t(level)][node + 1 + below(mask, octant)];
-    return level + 1 < depth_ - 2 ? ref : leaves_[ref];
+    const uint64_t at = node + 1 + below(mask, octant);
+    const uint32_t ref = levels_[size_t(level)][at < words_[size_t(level)] ? at : 0];
+    if (level + 1 < depth_ - 2) return ref < words_[size_t(level) + 1] ? ref : 0;
+    return leaves_[ref < leafCount_ ? ref : 0];
   }
 
  private:
   int depth_;
   bool empty_;
   std::array<const uint32_t*, kMaxDepth> levels_{};
+  std::array<uint64_t, kMaxDepth> words_{};  // each level's length
   const uint64_t* leaves_ = nullptr;
+  uint64_t leafCount_ = 0;
 };
 
 // The DAG copied for tracing (DagLayout::Tracing): an interior node is a
