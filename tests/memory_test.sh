@@ -3,11 +3,13 @@
 # OpenVDB (the commands that need them run in svodag-vdb and svodag-render),
 # starts small, builds the bunny at depth 9 in the goal's 40 MB and holds
 # --memory 64M at depth 12 to 1.1 times; without its helpers beside it, a
-# command that needs one says so.
-#   tests/memory_test.sh SVODAG_BINARY MESH
+# command that needs one says so. svodag-serve, whose previews are rendered
+# by child svodag-render processes, links neither either and starts small.
+#   tests/memory_test.sh SVODAG_BINARY MESH SVODAG_SERVE_BINARY
 set -euo pipefail
 svodag=$1
 mesh=$2
+serve=$3
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail() { echo "memory_test: FAIL: $*" >&2; exit 1; }
@@ -21,9 +23,13 @@ peak_kb() {
 ldd "$svodag" >"$work/ldd"
 heavy=$(grep -i -E 'libOpenImageIO|libopenvdb' "$work/ldd" || true)
 [ -z "$heavy" ] || fail "svodag links $(echo "$heavy" | awk '{print $1}' | tr '\n' ' ')"
+heavy=$(ldd "$serve" | grep -i -E 'libOpenImageIO|libopenvdb' || true)
+[ -z "$heavy" ] || fail "svodag-serve links $(echo "$heavy" | awk '{print $1}' | tr '\n' ' ')"
 
 kb=$(peak_kb "$svodag" --help)
 [ "$kb" -lt $((20 * 1024)) ] || fail "svodag --help peaked at $kb kB (bar: 20 MB)"
+kb=$(peak_kb "$serve" --help)
+[ "$kb" -lt $((20 * 1024)) ] || fail "svodag-serve --help peaked at $kb kB (bar: 20 MB)"
 
 kb=$(peak_kb "$svodag" build "$mesh" -o "$work/d9.svdag" --depth 9 --threads 2 --progress none)
 [ "$kb" -lt $((40 * 1024)) ] || fail "the depth-9 build peaked at $kb kB (bar: 40 MB)"
