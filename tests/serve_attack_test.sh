@@ -34,15 +34,6 @@ mkdir -p "$root"
 cp "$work/six.svdag" "$root/a.svdag"
 cp "$work/seven.svdag" "$root/b.svdag"
 
-# wait_stopped PID: until the process is stopped (SIGSTOP at a crash point)
-wait_stopped() {
-  for _ in $(seq 300); do
-    [[ "$(ps -o stat= -p "$1" 2>/dev/null)" == T* ]] && return 0
-    sleep 0.1
-  done
-  fail "process $1 never stopped at its crash point"
-}
-
 # --- a preview's DAG changed in place while it renders -----------------------
 # The first render (b) runs through; the second (a) stops before it reads
 # the file, a's bytes become b's in place (same inode), and it goes on.

@@ -1,6 +1,7 @@
 # Sourced by the svodag-serve tests: a work directory removed at exit, fail,
 # a server started in the background and stopped, and curl requests with
-# their status checked. The sourcing script
+# their status checked, and a wait for a process held at a crash point.
+# The sourcing script
 # sets `name` (its name in messages) and `serve` (the svodag-serve binary).
 work=$(mktemp -d)
 pid=
@@ -39,6 +40,14 @@ code() { # code METHOD PATH [curl args...]: the status; body in $work/body, head
   shift 2
   rm -f "$work/body" "$work/headers"
   curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path" || true  # 000: no answer
+}
+# wait_stopped PID: until the process is stopped (SIGSTOP at a crash point)
+wait_stopped() {
+  for _ in $(seq 600); do
+    [[ "$(ps -o stat= -p "$1" 2>/dev/null)" == T* ]] && return 0
+    sleep 0.1
+  done
+  fail "process $1 never stopped at its crash point"
 }
 header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
 expect() { # expect STATUS METHOD PATH [curl args...]

@@ -15,14 +15,6 @@ mesh=$3
 name=serve_preview_test
 source "$(dirname "$0")/serve_lib.sh"
 
-# wait_stopped PID: until the process is stopped (SIGSTOP at a crash point)
-wait_stopped() {
-  for _ in $(seq 600); do
-    [[ "$(ps -o stat= -p "$1" 2>/dev/null)" == T* ]] && return 0
-    sleep 0.1
-  done
-  fail "process $1 never stopped at its crash point"
-}
 # renderer: the pid of the server's child (the preview being rendered)
 renderer() {
   local child=
