@@ -42,6 +42,8 @@ add_test(NAME serve_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME file_changed_while_read
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/file_changed_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME serve_preview
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_preview_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_http
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_http_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME openapi_conformance
@@ -68,7 +70,7 @@ set_tests_properties(disk_full_resume PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME readme_commands
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/readme_commands_test.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME memory_bar
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply $<TARGET_FILE:svodag-serve>)
 add_test(NAME deploy_files
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy_test.sh $<TARGET_FILE:svodag-serve>)
 add_test(NAME slurm_array_build
