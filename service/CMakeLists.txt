@@ -9,6 +9,7 @@ find_package(SQLite3 REQUIRED)
 add_library(svodag_service
   http.cpp
   paths.cpp
+  child_output.cpp
   catalog.cpp
   jobs.cpp
   server.cpp

@@ -203,7 +203,7 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
     for (const std::string_view c : codings) {
       // A coding may carry parameters (";q=..."): its name is before them.
       const std::string_view name = trim(c.substr(0, c.find(';')));
-      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding " + shown(name) + " is not implemented (only chunked)"};
+      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding " + shown(name) + " is not supported (only chunked)"};
     }
     if (codings.size() != 1) return Refusal{400, codings.empty() ? "an empty Transfer-Encoding" : "chunked applied more than once"};
     return std::nullopt;

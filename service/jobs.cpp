@@ -1,5 +1,7 @@
 #include "service/jobs.h"
 
+#include "service/child_output.h"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -433,29 +435,9 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   // The progress lines (JSON) update the job; any other line is kept as
   // the error text.
   std::string buffer, lastError;
-  char chunk[4096];
   // Past the time limit the build is killed; its pipe then ends.
-  using Clock = std::chrono::steady_clock;
-  const bool limited = config_.timeLimitSeconds > 0;
-  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(limited ? config_.timeLimitSeconds : 0);
-  bool timedOut = false;
-  for (;;) {
-    if (limited && !timedOut) {
-      const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now()).count();
-      pollfd ready{pipeFds[0], POLLIN, 0};
-      const int polled = left > 0 ? ::poll(&ready, 1, int(std::min<int64_t>(left, 60000))) : 0;
-      if (polled < 0 && errno == EINTR) continue;
-      if (polled == 0) {
-        if (Clock::now() < deadline) continue;
-        timedOut = true;
-        ::kill(pid, SIGKILL);
-        continue;
-      }
-    }
-    const ssize_t n = ::read(pipeFds[0], chunk, sizeof chunk);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
-    buffer.append(chunk, size_t(n));
+  const bool timedOut = readChildOutput(pipeFds[0], pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
+    buffer.append(data, size);
     if (buffer.size() > (1u << 20) && buffer.find('\n') == std::string::npos) buffer.erase(0, buffer.size() - 4096);  // no newline: keep the tail
     for (size_t newline; (newline = buffer.find('\n')) != std::string::npos;) {
       const std::string line = buffer.substr(0, newline);
@@ -471,7 +453,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
       live.percent = j.contains("percent") && j["percent"].is_number() ? std::optional<double>(j["percent"].get<double>()) : std::nullopt;
       live.eta = j.contains("eta_s") && j["eta_s"].is_number() ? std::optional<double>(j["eta_s"].get<double>()) : std::nullopt;
     }
-  }
+  });
   ::close(pipeFds[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {

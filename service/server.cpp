@@ -33,6 +33,7 @@
 #include "core/crash_point.h"
 #include "core/error.h"
 #include "service/catalog.h"
+#include "service/child_output.h"
 #include "service/http.h"
 #include "service/jobs.h"
 #include "service/paths.h"
@@ -205,29 +206,9 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
   ::close(pipeFds[1]);
   // The child's stdout and stderr: its counts, or its error, in a few lines.
   std::string text;
-  char chunk[4096];
-  using Clock = std::chrono::steady_clock;
-  const bool limited = config.previewTimeLimitSeconds > 0;
-  const Clock::time_point deadline = Clock::now() + std::chrono::seconds(limited ? config.previewTimeLimitSeconds : 0);
-  bool timedOut = false;
-  for (;;) {
-    if (limited && !timedOut) {
-      const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - Clock::now()).count();
-      pollfd ready{pipeFds[0], POLLIN, 0};
-      const int polled = left > 0 ? ::poll(&ready, 1, int(std::min<int64_t>(left, 60000))) : 0;
-      if (polled < 0 && errno == EINTR) continue;
-      if (polled == 0) {
-        if (Clock::now() < deadline) continue;
-        timedOut = true;
-        ::kill(pid, SIGKILL);
-        continue;
-      }
-    }
-    const ssize_t n = ::read(pipeFds[0], chunk, sizeof chunk);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
-    if (text.size() < 65536) text.append(chunk, size_t(n));
-  }
+  const bool timedOut = readChildOutput(pipeFds[0], pid, config.previewTimeLimitSeconds, [&](const char* data, size_t size) {
+    if (text.size() < 65536) text.append(data, size);
+  });
   ::close(pipeFds[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
