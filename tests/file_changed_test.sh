@@ -9,18 +9,9 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-work=$(mktemp -d)
-pid=
-cleanup() {
-  [ -n "$pid" ] && { kill -CONT "$pid" 2>/dev/null; kill -9 "$pid" 2>/dev/null; } || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "file_changed_test: FAIL: $*" >&2
-  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
-  exit 1
-}
+name=file_changed_test
+# work, the server pid, cleanup, fail, code, expect
+source "$(dirname "$0")/serve_lib.sh"
 # Until PID stops itself at its stop point (state T in /proc/PID/stat).
 wait_stopped() {
   for _ in $(seq 1200); do

@@ -11,18 +11,9 @@ set -euo pipefail
 svodag=$1
 serve=$2
 corpus=$3
-work=$(mktemp -d)
-pid=
-cleanup() {
-  [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "serve_hostile_dag_test: FAIL: $*" >&2
-  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
-  exit 1
-}
+name=serve_hostile_dag_test
+# work, the server pid, cleanup, fail, code, expect
+source "$(dirname "$0")/serve_lib.sh"
 
 root=$work/root
 mkdir -p "$root"
