@@ -6,6 +6,7 @@ set -euo pipefail
 packages=(
   cmake ninja-build g++ pkg-config
   clang libclang-rt-14-dev          # libFuzzer for the reader's fuzz target
+  clang-format                      # the one C++ formatter (.clang-format); tests/format_check
   libopenvdb-dev libopenvdb-tools libboost-iostreams-dev libtbb-dev
   libcgal-dev libgmp-dev libmpfr-dev
   libdraco-dev draco

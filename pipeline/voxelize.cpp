@@ -99,12 +99,6 @@ namespace {
 // (about 1e-15 relative), far below any geometric feature.
 constexpr double kTolerance = 1e-12;
 
-Vec3 sub(const Vec3& a, const Vec3& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
-Vec3 cross(const Vec3& a, const Vec3& b) {
-  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-double dot(const Vec3& a, const Vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
-
 enum class Decision { Out, In, Maybe };
 
 Decision both(Decision a, Decision b) {

@@ -16,6 +16,7 @@
 #include <span>
 #include <string>
 
+#include "core/vector.h"
 #include "core/voxel_set.h"
 #include "core/world.h"
 #include "formats/mesh/mesh.h"
@@ -24,7 +25,6 @@
 
 namespace svodag {
 
-using Vec3 = std::array<double, 3>;
 
 enum class VoxelMode { Conservative, Thin, Sample, Exact };
 enum class Fill { Surface, Solid };

@@ -12,12 +12,11 @@
 #include <vector>
 
 #include "core/dag.h"
+#include "core/vector.h"
 #include "core/world.h"
 #include "render/trace.h"
 
 namespace svodag {
-
-using Vec3 = std::array<double, 3>;
 
 enum class Shading { Lambert, Normal, Depth };
 

@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
-namespace svodag {
+#include "core/vector.h"
 
-using Point3 = std::array<double, 3>;
+namespace svodag {
 
 struct Triangle {
   Point3 v[3];
