@@ -32,9 +32,10 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
     for (const Point3& p : t.v) {
       // The same division as the voxelizer's, so the same rounding.
       const double u = (p[a] - transform.origin[a]) / transform.voxelSize;
+      if (!std::isfinite(u)) return false;  // std::min and std::max would pass over a NaN
       mn = std::min(mn, u), mx = std::max(mx, u);
     }
-    if (!(mx >= -1) || !(mn <= double(gridSize) + 1)) return false;  // outside the grid, or NaN
+    if (mx < -1 || mn > double(gridSize) + 1) return false;  // outside the grid
     mn = std::clamp(mn, -4.0, double(gridSize) + 4), mx = std::clamp(mx, -4.0, double(gridSize) + 4);
     lo[a] = std::clamp<int64_t>(int64_t(std::floor(mn)) - 2, 0, gridSize - 1);
     hi[a] = std::clamp<int64_t>(int64_t(std::floor(mx)) + 2, 0, gridSize - 1);

@@ -17,6 +17,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
