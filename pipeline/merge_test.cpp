@@ -179,21 +179,23 @@ TEST_F(MergeTileDags, OneNonEmptyTileAmongMany) {
 }
 
 TEST_F(MergeTileDags, EqualTilesFoldIntoOneNode) {
-  // Every one of the 64 tiles present, each a copy of one of three patterns:
-  // the level of the tiles' roots holds three nodes, the levels above fold too.
+  // Every one of the 64 tiles present, each a copy of one of three patterns
+  // picked by its octant: the tiles' roots fold into three nodes, and the
+  // eight nodes above them (each the same eight patterns) into one.
   const TileGrid grid{7, 5};
   std::vector<VoxelSet> patterns;
   for (uint64_t seed = 11; seed <= 13; ++seed)
     patterns.push_back(testing::randomSurfaceVoxels(5, seed, 1, 20));
-  std::mt19937_64 rng(5);
   VoxelSet set{7, {}};
   for (uint64_t tile = 0; tile < grid.tileCount(); ++tile)
-    for (const Brick& b : patterns[tile < 3 ? tile : rng() % 3].bricks)
+    for (const Brick& b : patterns[(tile & 7) % 3].bricks)
       set.bricks.push_back({tile << (3 * (5 - kBrickLog2)) | b.key, b.mask});
   ASSERT_EQ(splitIntoTiles(set, grid).size(), grid.tileCount());
   expectMergeEqualsReduction(set, grid);
   const MergedDag merged = merge(grid, writeTiles(set, grid), 2);
-  EXPECT_EQ(merged.nodesPerLevel[size_t(grid.tileLevels())], 3u);
+  EXPECT_EQ(merged.nodesPerLevel[2], 3u);
+  EXPECT_EQ(merged.nodesPerLevel[1], 1u);
+  EXPECT_EQ(merged.topLevels[1].size(), 9u) << "one node: a header and eight references";
 }
 
 TEST_F(MergeTileDags, TileCountAtTheBuildLimit) {
