@@ -237,13 +237,26 @@ TEST_F(MergeTileDags, RefusesWhatNoBuildGives) {
   EXPECT_THROW(merge(grid, {}, 1), Error);
   EXPECT_THROW(merge(grid, {tiles[1], tiles[0]}, 1), Error);
   EXPECT_THROW(merge(grid, {tiles[0], tiles[0]}, 1), Error);
-  try {
-    merge(TileGrid{7, 5}, tiles, 1);  // tiles of depth 4 where the grid's are 5
-    FAIL() << "a tile of the wrong depth was merged";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Format);
-    EXPECT_NE(std::string(e.what()).find(tiles[0].path), std::string::npos) << e.what();
-  }
+  auto expectRefused = [&](const TileGrid& g, const std::vector<TileDagFile>& t, ErrorKind kind,
+                           const std::string& naming) {
+    try {
+      merge(g, t, 1);
+      ADD_FAILURE() << "merged; expected an error naming " << naming;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), kind) << e.what();
+      EXPECT_NE(std::string(e.what()).find(naming), std::string::npos) << e.what();
+    }
+  };
+  expectRefused(TileGrid{7, 5}, tiles, ErrorKind::Format,
+                tiles[0].path);  // tiles of depth 4, the grid's are 5
+  // A tile damaged or gone since it was built: named, never merged.
+  std::vector<TileDagFile> damaged = tiles;
+  damaged[1].path = path("damaged.svdag");
+  fs::copy_file(tiles[1].path, damaged[1].path);
+  fs::resize_file(damaged[1].path, fs::file_size(damaged[1].path) - 1);
+  expectRefused(grid, damaged, ErrorKind::Format, damaged[1].path);
+  damaged[1].path = path("missing.svdag");
+  expectRefused(grid, damaged, ErrorKind::Io, damaged[1].path);
 }
 
 }  // namespace svodag

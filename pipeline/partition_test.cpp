@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <bit>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -389,6 +391,59 @@ TEST_F(Partition, EveryTileSeesTheTrianglesThatSetItsVoxels) {
       }
     }
   EXPECT_GT(voxels, 1000u);
+}
+
+TEST_F(Partition, DamagedBinsAreRefusedNamingTheFileAndThePlace) {
+  const TileGrid grid{6, 3};
+  std::vector<Triangle> world;
+  for (const Lattice& t : randomTriangles(grid, 200, 8)) world.push_back(toWorld(t));
+  partition(grid, BinBy::Tile, world, 0);
+  const std::string path = dir_.file("bins");
+  const std::string intact = dir_.file("intact");
+  fs::copy_file(path, intact);
+  const uint64_t size = fs::file_size(path);
+  auto expectFormatError = [&](const std::function<void()>& use, const std::string& says) {
+    try {
+      use();
+      ADD_FAILURE() << "damaged bins were used; expected: " << says;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Format) << e.what();
+      EXPECT_NE(std::string(e.what()).find(path + ": "), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+  };
+  auto flipByte = [&](uint64_t at) {
+    fs::copy_file(intact, path, fs::copy_options::overwrite_existing);
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(std::streamoff(at));
+    f.put(char(0x5a));
+  };
+  // A triangle's byte: the index opens, the extent holding it is refused
+  // before any of it is used.
+  flipByte(3);
+  {
+    const TriangleBins bins(path);
+    expectFormatError([&] { bins.verify(); }, "checksum mismatch");
+    int refused = 0;
+    for (const uint64_t bin : bins.bins()) {
+      uint64_t used = 0;
+      try {
+        bins.read(bin, [&](std::span<const Triangle> t) { used += t.size(); });
+      } catch (const Error& e) {
+        ++refused;
+        EXPECT_NE(std::string(e.what()).find(path + ": bytes 0.."), std::string::npos) << e.what();
+        EXPECT_EQ(used, 0u) << "triangles of the damaged extent were used";
+      }
+    }
+    EXPECT_EQ(refused, 1) << "only the bin of the damaged extent";
+  }
+  // The index's bytes, or the file cut short.
+  flipByte(size - 40);
+  expectFormatError([&] { TriangleBins{path}; }, "bin index checksum mismatch");
+  fs::resize_file(path, size - 1);
+  expectFormatError([&] { TriangleBins{path}; }, "bin index");
+  fs::resize_file(path, 20);
+  expectFormatError([&] { TriangleBins{path}; }, "too short to hold a bin index");
 }
 
 TEST_F(Partition, NothingAddedGivesAnEmptyIndex) {
