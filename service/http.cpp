@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <ctime>
+#include <cstdio>
 #include <limits>
+#include <stdexcept>
 
 namespace svodag::service::http {
 
@@ -123,24 +125,103 @@ std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint6
   return merged;
 }
 
+bool otherRangeUnit(std::string_view header) {
+  return header.find('=') != std::string_view::npos && header.substr(0, 6) != "bytes=";
+}
+
+std::string contentRange(const ByteRange& range, uint64_t size) {
+  return "bytes " + std::to_string(range.first) + "-" + std::to_string(range.last) + "/" + std::to_string(size);
+}
+
+std::string unsatisfiedRange(uint64_t size) { return "bytes */" + std::to_string(size); }
+
+MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size, std::string_view boundary) {
+  // RFC 2046 §5.1.1: bchars, 1..70 of them, the last not a space.
+  const bool valid = !boundary.empty() && boundary.size() <= 70 && boundary.back() != ' ' &&
+                     std::all_of(boundary.begin(), boundary.end(), [](char c) {
+                       return std::isalnum((unsigned char)c) || std::string_view("'()+_,-./:=? ").find(c) != std::string_view::npos;
+                     });
+  if (!valid) throw std::invalid_argument("not a multipart boundary: " + shown(boundary));
+  MultipartBody body;
+  body.contentType = "multipart/byteranges; boundary=" + std::string(boundary);
+  const std::string delimiter = "\r\n--" + std::string(boundary);
+  for (const ByteRange& r : ranges) {
+    body.parts.push_back({delimiter + "\r\nContent-Type: application/octet-stream\r\nContent-Range: " + contentRange(r, size) + "\r\n\r\n"});
+    body.parts.push_back({"", r.first, r.last - r.first + 1});
+  }
+  body.parts.push_back({delimiter + "--\r\n"});
+  for (const BodyPart& p : body.parts) body.bytes += p.text.empty() ? p.length : p.text.size();
+  return body;
+}
+
+BodySlice sliceAt(const MultipartBody& body, uint64_t pos, size_t max) {
+  uint64_t at = 0;
+  for (const BodyPart& p : body.parts) {
+    const uint64_t size = p.text.empty() ? p.length : p.text.size();
+    if (pos < at + size) {
+      const uint64_t within = pos - at;
+      const size_t n = size_t(std::min<uint64_t>(max, size - within));
+      if (!p.text.empty()) return {std::string_view(p.text).substr(size_t(within), n), 0, n};
+      return {{}, p.offset + within, n};
+    }
+    at += size;
+  }
+  return {};
+}
+
+namespace {
+
+// The instants IMF-fixdate can carry: 0001-01-01 to 9999-12-31 (4DIGIT years).
+constexpr int64_t kFirstDate = -62135596800, kLastDate = 253402300799;
+
+}  // namespace
+
 std::string formatHttpDate(int64_t unixSeconds) {
-  const time_t t = time_t(unixSeconds);
+  static constexpr const char* kDays[] = {"Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"};
+  static constexpr const char* kMonths[] = {"Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"};
+  const time_t t = time_t(std::clamp(unixSeconds, kFirstDate, kLastDate));
   struct tm tm;
   gmtime_r(&t, &tm);
+  // Not strftime: its %Y drops the leading zeros of years before 1000.
   char text[64];
-  std::strftime(text, sizeof text, "%a, %d %b %Y %H:%M:%S GMT", &tm);
+  std::snprintf(text, sizeof text, "%s, %02d %s %04d %02d:%02d:%02d GMT", kDays[tm.tm_wday], tm.tm_mday, kMonths[tm.tm_mon],
+                tm.tm_year + 1900, tm.tm_hour, tm.tm_min, tm.tm_sec);
   return text;
 }
 
 std::optional<int64_t> parseHttpDate(std::string_view text) {
   const std::string s(trim(text));
-  // IMF-fixdate, RFC 850, asctime (strptime in the C locale: English names).
-  for (const char* format : {"%a, %d %b %Y %H:%M:%S GMT", "%A, %d-%b-%y %H:%M:%S GMT", "%a %b %e %H:%M:%S %Y"}) {
+  // IMF-fixdate, RFC 850, asctime (strptime in the C locale: English names),
+  // each of its fixed length: a year of more digits is not a date.
+  const size_t comma = s.find(',');
+  const struct {
+    const char* format;
+    bool length;
+  } forms[] = {{"%a, %d %b %Y %H:%M:%S GMT", s.size() == 29},
+               {"%A, %d-%b-%y %H:%M:%S GMT", comma != std::string::npos && s.size() - comma == 24},
+               {"%a %b %e %H:%M:%S %Y", s.size() == 24}};
+  for (const auto& form : forms) {
     struct tm tm = {};
-    const char* end = strptime(s.c_str(), format, &tm);
-    if (end && *end == 0) return int64_t(timegm(&tm));
+    const char* end = form.length ? strptime(s.c_str(), form.format, &tm) : nullptr;
+    if (!end || *end != 0) continue;
+    // timegm normalises 31 Feb to 3 Mar: a date that does not come back
+    // the same names no real instant.
+    struct tm normal = tm;
+    const time_t t = timegm(&normal);
+    struct tm back;
+    if (!gmtime_r(&t, &back) || back.tm_year != tm.tm_year || back.tm_mon != tm.tm_mon || back.tm_mday != tm.tm_mday ||
+        back.tm_hour != tm.tm_hour || back.tm_min != tm.tm_min || back.tm_sec != tm.tm_sec)
+      return std::nullopt;
+    return int64_t(t);
   }
   return std::nullopt;
+}
+
+std::string strongEntityTag(std::string_view opaque) {
+  // etagc: %x21 / %x23-7E / obs-text (RFC 9110 §8.8.3).
+  for (const char c : opaque)
+    if ((unsigned char)c <= 0x20 || c == '"' || c == 0x7f) throw std::invalid_argument("not an entity-tag: " + shown(opaque));
+  return "\"" + std::string(opaque) + "\"";
 }
 
 bool noneMatchHits(std::string_view field, std::string_view etag) {
@@ -165,6 +246,31 @@ bool notModifiedSince(std::string_view field, int64_t lastModified) {
   const auto date = parseHttpDate(field);
   return date && lastModified <= *date;
 }
+
+bool bearerTokenMatches(std::string_view authorization, std::string_view token) {
+  const std::string expected = "Bearer " + std::string(token);
+  if (authorization.size() != expected.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < expected.size(); ++i) diff |= (unsigned char)(authorization[i] ^ expected[i]);
+  return diff == 0;
+}
+
+size_t percentDecode(char* text) {
+  const auto hex = [](char c) { return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1; };
+  char* out = text;
+  for (char* in = text; *in;) {
+    if (in[0] == '%' && in[1] && in[2] && hex(in[1]) >= 0 && hex(in[2]) >= 0 && !(in[1] == '0' && in[2] == '0')) {
+      *out++ = char(hex(in[1]) * 16 + hex(in[2]));
+      in += 3;
+    } else {
+      *out++ = *in++;
+    }
+  }
+  *out = 0;
+  return size_t(out - text);
+}
+
+std::optional<uint64_t> contentLength(std::string_view value) { return digits(trim(value)); }
 
 std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view version) {
   int hosts = 0;

@@ -1,7 +1,9 @@
 #pragma once
 // The HTTP rules svodag-serve applies itself, apart from libmicrohttpd:
-// byte ranges, HTTP dates, entity-tag comparison (RFC 9110) and the
-// message framing checks of RFC 9112 that the library leaves out.
+// byte ranges and the multipart/byteranges body, HTTP dates, entity tags
+// and their comparison (RFC 9110), percent-decoding (RFC 3986), the bearer
+// token (RFC 6750) and the message framing checks of RFC 9112 that the
+// library leaves out. Nothing here knows svodag or libmicrohttpd.
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -20,11 +22,47 @@ struct ByteRange {
 // is satisfiable. Positions past 2^64-1 are valid and lie past the end.
 // Overlapping or touching ranges come back merged, sorted.
 std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size, std::string& why);
+// A Range in a unit other than bytes ("items=0-3"): ignored, the whole
+// representation is sent (RFC 9110 §14.2). One without '=' is malformed.
+bool otherRangeUnit(std::string_view header);
+// Content-Range of a part ("bytes 0-15/1000") and of a 416 ("bytes */1000").
+std::string contentRange(const ByteRange& range, uint64_t size);
+std::string unsatisfiedRange(uint64_t size);
+
+// A multipart/byteranges body (RFC 9110 §14.6): literal parts (delimiters
+// and part headers) between the ranges of the file, in order.
+struct BodyPart {
+  std::string text;                 // literal bytes; empty: a range of the file
+  uint64_t offset = 0, length = 0;  // the file's bytes, when text is empty
+};
+struct MultipartBody {
+  std::string contentType;  // "multipart/byteranges; boundary=..."
+  std::vector<BodyPart> parts;
+  uint64_t bytes = 0;  // the whole body
+};
+// `boundary` must be 1..70 of RFC 2046's bchars, not ending in a space;
+// throws std::invalid_argument otherwise (it is the server's own choice).
+MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size, std::string_view boundary);
+// What lies at byte `pos` of the body: up to `max` bytes of literal text,
+// or `bytes` of the file from `fileOffset`. bytes == 0: the body has ended.
+struct BodySlice {
+  std::string_view text;  // empty: the file
+  uint64_t fileOffset = 0;
+  size_t bytes = 0;
+};
+BodySlice sliceAt(const MultipartBody& body, uint64_t pos, size_t max);
 
 // IMF-fixdate ("Sun, 06 Nov 1994 08:49:37 GMT"); parseHttpDate also takes
 // the obsolete RFC 850 and asctime forms, as RFC 9110 §5.6.7 requires.
+// Times outside the years 1..9999 (which the format cannot carry) are
+// written as the nearest it can; a date naming no real day (31 Feb) or a
+// field out of range does not parse.
 std::string formatHttpDate(int64_t unixSeconds);
 std::optional<int64_t> parseHttpDate(std::string_view text);
+
+// A strong entity-tag: `opaque` quoted. Throws std::invalid_argument when it
+// holds a byte an etagc may not (a quote, a control or a space).
+std::string strongEntityTag(std::string_view opaque);
 
 // If-None-Match: a list of entity-tags, or "*"; weak comparison.
 bool noneMatchHits(std::string_view field, std::string_view etag);
@@ -34,6 +72,19 @@ bool ifRangeHolds(std::string_view field, std::string_view etag, int64_t lastMod
 // If-Modified-Since: true when the representation is not newer than the
 // date; an unparsable date is ignored (false).
 bool notModifiedSince(std::string_view field, int64_t lastModified);
+
+// Authorization holds exactly "Bearer TOKEN"; compared in time independent
+// of where the first difference lies.
+bool bearerTokenMatches(std::string_view authorization, std::string_view token);
+
+// Decodes %XX in place (a NUL-terminated string); returns the new length.
+// %00 is left as it is, so a NUL can never cut the text short; a '%' not
+// followed by two hex digits is kept.
+size_t percentDecode(char* text);
+
+// A Content-Length that checkFraming let through: its byte count
+// (saturating at 2^64-1); nullopt when it is not 1*DIGIT.
+std::optional<uint64_t> contentLength(std::string_view value);
 
 using HeaderList = std::vector<std::pair<std::string, std::string>>;
 

@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+
 namespace svodag::service::http {
 namespace {
 
@@ -97,6 +101,135 @@ TEST(HttpConditions, IfModifiedSince) {
   EXPECT_TRUE(notModifiedSince("Mon, 07 Nov 1994 08:49:37 GMT", modified));
   EXPECT_FALSE(notModifiedSince("Sun, 06 Nov 1994 08:49:36 GMT", modified));
   EXPECT_FALSE(notModifiedSince("not a date", modified));
+}
+
+TEST(HttpRanges, HostileOnes) {
+  EXPECT_EQ(ranges("bytes=0-0,0-0,0-0", 1000), (Pairs{{0, 0}}));            // the same byte thrice: once
+  EXPECT_EQ(ranges("bytes=10-19,20-29", 1000), (Pairs{{10, 29}}));         // touching: one part
+  EXPECT_EQ(ranges("bytes=500-599,-100,0-9", 1000), (Pairs{{500, 599}, {900, 999}, {0, 9}}));  // apart: as asked
+  EXPECT_EQ(ranges("bytes=-0", 1000), Pairs{});                           // the last 0 bytes: unsatisfiable
+  EXPECT_EQ(ranges("bytes=-10", 0), Pairs{});                             // nothing to take from
+  EXPECT_EQ(ranges("bytes=0-", 0), Pairs{});
+  EXPECT_EQ(ranges("bytes=18446744073709551615-18446744073709551615", 1000), Pairs{});
+  EXPECT_EQ(ranges("bytes= 0-1 ,\t,2-3", 1000), (Pairs{{0, 3}}));          // white space, empty elements
+  EXPECT_TRUE(malformed("bytes=0-1;2-3"));
+  EXPECT_TRUE(malformed("bytes=0x10-20"));
+  EXPECT_TRUE(malformed("bytes=1 - 2"));
+  EXPECT_TRUE(malformed("bytes=,,,"));
+  EXPECT_TRUE(malformed("Bytes=0-1"));
+  EXPECT_TRUE(malformed(std::string("bytes=0-1\0", 10)));
+}
+
+TEST(HttpRanges, OtherUnitsAreIgnoredAndContentRangeIsExact) {
+  EXPECT_TRUE(otherRangeUnit("items=0-3"));
+  EXPECT_TRUE(otherRangeUnit("Bytes=0-3"));
+  EXPECT_FALSE(otherRangeUnit("bytes=0-3"));
+  EXPECT_FALSE(otherRangeUnit("0-3"));  // no unit at all: malformed, 400
+  EXPECT_EQ(contentRange({0, 15}, 1000), "bytes 0-15/1000");
+  EXPECT_EQ(contentRange({18446744073709551614u, 18446744073709551614u}, 18446744073709551615u),
+            "bytes 18446744073709551614-18446744073709551614/18446744073709551615");
+  EXPECT_EQ(unsatisfiedRange(0), "bytes */0");
+}
+
+// The body as a client reads it, `max` bytes at a time, file bytes from `file`.
+std::string readWhole(const MultipartBody& body, const std::string& file, size_t max) {
+  std::string out;
+  for (BodySlice s; (s = sliceAt(body, out.size(), max)).bytes > 0;) {
+    EXPECT_LE(s.bytes, max);
+    out += s.text.empty() ? file.substr(size_t(s.fileOffset), s.bytes) : std::string(s.text);
+  }
+  return out;
+}
+
+TEST(HttpMultipart, TheBodyOfRfc9110) {
+  const std::string file = "0123456789abcdefghij";
+  const MultipartBody body = multipartByteranges({{0, 1}, {18, 19}}, file.size(), "b0");
+  EXPECT_EQ(body.contentType, "multipart/byteranges; boundary=b0");
+  const std::string expected =
+      "\r\n--b0\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes 0-1/20\r\n\r\n01"
+      "\r\n--b0\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes 18-19/20\r\n\r\nij"
+      "\r\n--b0--\r\n";
+  EXPECT_EQ(body.bytes, expected.size());
+  for (size_t max : {size_t(1), size_t(7), size_t(64 * 1024)}) EXPECT_EQ(readWhole(body, file, max), expected) << max;
+  EXPECT_EQ(sliceAt(body, body.bytes, 100).bytes, 0u);  // the end
+  EXPECT_EQ(sliceAt(body, 18446744073709551615u, 100).bytes, 0u);
+  EXPECT_EQ(sliceAt(body, 0, 0).bytes, 0u);
+}
+
+TEST(HttpMultipart, BadBoundariesAreRefused) {
+  for (const std::string bad : {std::string(""), std::string(71, 'a'), std::string("ends in space "), std::string("a\r\nb"),
+                                std::string("quo\"te"), std::string("semi;colon"), std::string("nul\0", 4)})
+    EXPECT_THROW(multipartByteranges({{0, 0}}, 1, bad), std::invalid_argument) << bad;
+  EXPECT_NO_THROW(multipartByteranges({{0, 0}}, 1, std::string(70, 'a')));
+  EXPECT_NO_THROW(multipartByteranges({{0, 0}}, 1, "svodag-'()+_,-./:=? x"));
+}
+
+TEST(HttpDates, OutOfRangeOnesAreRefusedOrClamped) {
+  EXPECT_FALSE(parseHttpDate("Mon, 31 Feb 2020 00:00:00 GMT"));  // no such day
+  EXPECT_FALSE(parseHttpDate("Sat, 29 Feb 2025 00:00:00 GMT"));  // not a leap year
+  EXPECT_EQ(parseHttpDate("Sat, 29 Feb 2020 00:00:00 GMT"), 1582934400);
+  EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 1994 08:60:37 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 1994 08:49:61 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun, 00 Nov 1994 08:49:37 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 99999999999999999999 08:49:37 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 19945 08:49:37 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun Nov 6 08:49:37 19945"));
+  EXPECT_FALSE(parseHttpDate("Sunday, 06-Nov-1994 08:49:37 GMT"));
+  EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 1994 08:49:37 UTC"));
+  EXPECT_EQ(parseHttpDate("Thu, 01 Jan 1970 00:00:00 GMT"), 0);
+  EXPECT_EQ(parseHttpDate("Wed, 31 Dec 1969 23:59:59 GMT"), -1);  // a real instant, not timegm's error
+  EXPECT_EQ(formatHttpDate(-1), "Wed, 31 Dec 1969 23:59:59 GMT");
+  EXPECT_EQ(formatHttpDate(-62135596800), "Mon, 01 Jan 0001 00:00:00 GMT");  // four digits, as the format has
+  EXPECT_EQ(formatHttpDate(std::numeric_limits<int64_t>::min()), "Mon, 01 Jan 0001 00:00:00 GMT");
+  EXPECT_EQ(formatHttpDate(std::numeric_limits<int64_t>::max()), "Fri, 31 Dec 9999 23:59:59 GMT");
+  EXPECT_EQ(parseHttpDate(formatHttpDate(std::numeric_limits<int64_t>::max())), 253402300799);
+}
+
+TEST(HttpEntityTags, StrongTagsQuoteTheirOpaquePart) {
+  EXPECT_EQ(strongEntityTag("0123456789abcdef"), "\"0123456789abcdef\"");
+  EXPECT_EQ(strongEntityTag("a-512x512-35-20.png"), "\"a-512x512-35-20.png\"");
+  for (const std::string bad : {std::string("a\"b"), std::string("a b"), std::string("a\nb"), std::string("\x7f")})
+    EXPECT_THROW(strongEntityTag(bad), std::invalid_argument) << bad;
+  EXPECT_TRUE(noneMatchHits("W/" + strongEntityTag("x"), strongEntityTag("x")));
+}
+
+TEST(HttpAuthorization, TheWholeBearerTokenOrNothing) {
+  EXPECT_TRUE(bearerTokenMatches("Bearer s3cret", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("Bearer s3cre", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("Bearer s3cretX", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("Bearer S3cret", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("Basic s3cret", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("s3cret", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches("", "s3cret"));
+  EXPECT_FALSE(bearerTokenMatches(std::string("Bearer s3cret\0", 14), "s3cret"));
+}
+
+std::string decoded(std::string text) {
+  const size_t n = percentDecode(text.data());
+  EXPECT_EQ(n, std::strlen(text.c_str()));
+  return text.substr(0, n);
+}
+
+TEST(HttpPercentDecoding, NeverANul) {
+  EXPECT_EQ(decoded("a%20b%2Fc%2fd"), "a b/c/d");
+  EXPECT_EQ(decoded("%00"), "%00");  // a NUL would cut the name short: kept, and then refused
+  EXPECT_EQ(decoded("x%2500"), "x%00");  // decoded once, not twice
+  EXPECT_EQ(decoded("%"), "%");
+  EXPECT_EQ(decoded("%4"), "%4");
+  EXPECT_EQ(decoded("%zz%4g"), "%zz%4g");
+  EXPECT_EQ(decoded("%ff"), "\xff");
+  EXPECT_EQ(decoded(""), "");
+}
+
+TEST(HttpContentLength, DigitsOnly) {
+  EXPECT_EQ(contentLength("0"), 0u);
+  EXPECT_EQ(contentLength(" 1234 "), 1234u);
+  EXPECT_EQ(contentLength("99999999999999999999"), std::numeric_limits<uint64_t>::max());  // saturates: over any limit
+  EXPECT_FALSE(contentLength(""));
+  EXPECT_FALSE(contentLength("-1"));
+  EXPECT_FALSE(contentLength("+1"));
+  EXPECT_FALSE(contentLength("0x10"));
+  EXPECT_FALSE(contentLength("1 2"));
 }
 
 std::optional<unsigned> refused(const HeaderList& headers, const char* version = "HTTP/1.1") {

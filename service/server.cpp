@@ -83,70 +83,37 @@ struct Connection {
   bool answering = false;                          // arrived: only the idle timeout applies
 };
 
-// One part of a multipart/byteranges body: literal text, or a range of the file.
-struct Segment {
-  std::string text;
-  uint64_t offset = 0, length = 0;  // file bytes when text is empty
-};
-struct MultipartBody {
+// A multipart/byteranges body being sent, with its own descriptor of the DAG.
+struct MultipartReader {
   int fd = -1;
-  std::vector<Segment> segments;
-  ~MultipartBody() {
+  http::MultipartBody body;
+  ~MultipartReader() {
     if (fd >= 0) ::close(fd);
   }
 };
 
 ssize_t readMultipart(void* cls, uint64_t pos, char* buf, size_t max) {
-  auto* body = static_cast<MultipartBody*>(cls);
-  uint64_t at = 0;
-  for (const Segment& s : body->segments) {
-    const uint64_t size = s.text.empty() ? s.length : s.text.size();
-    if (pos < at + size) {
-      const uint64_t within = pos - at;
-      const size_t n = size_t(std::min<uint64_t>(max, size - within));
-      if (!s.text.empty()) {
-        std::memcpy(buf, s.text.data() + within, n);
-        return ssize_t(n);
-      }
-      const ssize_t got = ::pread(body->fd, buf, n, off_t(s.offset + within));
-      return got > 0 ? got : MHD_CONTENT_READER_END_WITH_ERROR;
-    }
-    at += size;
+  auto* reader = static_cast<MultipartReader*>(cls);
+  const http::BodySlice slice = http::sliceAt(reader->body, pos, max);
+  if (slice.bytes == 0) return MHD_CONTENT_READER_END_OF_STREAM;
+  if (!slice.text.empty()) {
+    std::memcpy(buf, slice.text.data(), slice.bytes);
+    return ssize_t(slice.bytes);
   }
-  return MHD_CONTENT_READER_END_OF_STREAM;
+  const ssize_t got = ::pread(reader->fd, buf, slice.bytes, off_t(slice.fileOffset));
+  return got > 0 ? got : MHD_CONTENT_READER_END_WITH_ERROR;
 }
 
-void freeMultipart(void* cls) { delete static_cast<MultipartBody*>(cls); }
+void freeMultipart(void* cls) { delete static_cast<MultipartReader*>(cls); }
 
-// Decodes %XX in place except %00 (left as it is, so a NUL can never cut a
-// name short: the name then holds '%' and is refused).
-size_t unescape(void*, struct MHD_Connection*, char* s) {
-  char* out = s;
-  for (char* in = s; *in;) {
-    auto hex = [](char c) { return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1; };
-    if (in[0] == '%' && in[1] && in[2] && hex(in[1]) >= 0 && hex(in[2]) >= 0 && !(in[1] == '0' && in[2] == '0')) {
-      *out++ = char(hex(in[1]) * 16 + hex(in[2]));
-      in += 3;
-    } else {
-      *out++ = *in++;
-    }
-  }
-  *out = 0;
-  return size_t(out - s);
-}
+// Percent-decoding of the URL and arguments (http::percentDecode).
+size_t unescape(void*, struct MHD_Connection*, char* s) { return http::percentDecode(s); }
 
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
 
 // Error texts can quote bytes of a mesh: never let them break the JSON.
 std::string dumpJson(const Json& j) { return j.dump(-1, ' ', false, Json::error_handler_t::replace); }
-
-bool constantTimeEqual(const std::string& a, const std::string& b) {
-  if (a.size() != b.size()) return false;
-  unsigned char diff = 0;
-  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
-  return diff == 0;
-}
 
 // What a preview's child process (svodag-render preview) came to.
 struct RenderOutcome {
@@ -419,7 +386,7 @@ struct Server::State {
     // browser sent, i.e. that carry an Origin header.
     if (config.token.empty()) return MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin") == nullptr;
     const char* header = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
-    return header && constantTimeEqual(header, "Bearer " + config.token);
+    return header && http::bearerTokenMatches(header, config.token);
   }
 
   MHD_Result unauthorized(MHD_Connection* c, Request& req) {
@@ -435,7 +402,7 @@ struct Server::State {
     // that libmicrohttpd sends later gets its own descriptor (it closes it).
     const int held = dag.file->fd;
     auto ownDescriptor = [&] { return ::fcntl(held, F_DUPFD_CLOEXEC, 0); };
-    const std::string etag = "\"" + dag.checksum + "\"";
+    const std::string etag = http::strongEntityTag(dag.checksum);
     const int64_t modified = dag.mtimeNs / 1000000000;
     const std::string lastModified = http::formatHttpDate(modified);
     auto headers = [&](MHD_Response* r) {
@@ -464,8 +431,7 @@ struct Server::State {
     const char* range = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Range");
     const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
     if (range && ifRange && !http::ifRangeHolds(ifRange, etag, modified)) range = nullptr;  // changed since: the whole file
-    if (range && std::string(range).find('=') != std::string::npos && std::string(range).rfind("bytes=", 0) != 0)
-      range = nullptr;  // a range unit this server does not know: ignored (RFC 9110), the whole file
+    if (range && http::otherRangeUnit(range)) range = nullptr;  // the whole file
     if (!range) {
       const int fd = ownDescriptor();
       if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
@@ -479,7 +445,7 @@ struct Server::State {
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
       return sendError(c, req, status, ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
-                       {{"Content-Range", "bytes */" + std::to_string(dag.bytes)}});
+                       {{"Content-Range", http::unsatisfiedRange(dag.bytes)}});
     }
     if (ranges->size() == 1) {
       const http::ByteRange& b = ranges->front();
@@ -501,29 +467,22 @@ struct Server::State {
         r = MHD_create_response_from_fd_at_offset64(length, fd, b.first);
       }
       MHD_add_response_header(r, "Content-Type", "application/octet-stream");
-      const std::string contentRange = "bytes " + std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes);
-      MHD_add_response_header(r, "Content-Range", contentRange.c_str());
+      MHD_add_response_header(r, "Content-Range", http::contentRange(b, dag.bytes).c_str());
       headers(r);
       return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, length);
     }
     // Several ranges: multipart/byteranges.
-    auto* body = new MultipartBody;
-    body->fd = ownDescriptor();
-    if (body->fd < 0) {
-      delete body;
+    http::MultipartBody body = http::multipartByteranges(*ranges, dag.bytes, "svodag-" + dag.checksum);
+    auto* reader = new MultipartReader;
+    reader->fd = ownDescriptor();
+    if (reader->fd < 0) {
+      delete reader;
       return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
     }
-    const std::string boundary = "svodag-" + dag.checksum;
-    uint64_t total = 0;
-    for (const http::ByteRange& b : *ranges) {
-      body->segments.push_back({"\r\n--" + boundary + "\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes " +
-                                std::to_string(b.first) + "-" + std::to_string(b.last) + "/" + std::to_string(dag.bytes) + "\r\n\r\n"});
-      body->segments.push_back({"", b.first, b.last - b.first + 1});
-    }
-    body->segments.push_back({"\r\n--" + boundary + "--\r\n"});
-    for (const Segment& s : body->segments) total += s.text.empty() ? s.length : s.text.size();
-    MHD_Response* r = MHD_create_response_from_callback(total, 64 * 1024, &readMultipart, body, &freeMultipart);
-    const std::string type = "multipart/byteranges; boundary=" + boundary;
+    reader->body = std::move(body);
+    const uint64_t total = reader->body.bytes;
+    const std::string type = reader->body.contentType;
+    MHD_Response* r = MHD_create_response_from_callback(total, 64 * 1024, &readMultipart, reader, &freeMultipart);
     MHD_add_response_header(r, "Content-Type", type.c_str());
     headers(r);
     return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, total);
@@ -646,8 +605,7 @@ struct Server::State {
     }
     MHD_Response* r = MHD_create_response_from_fd64(uint64_t(st.st_size), fd);
     MHD_add_response_header(r, "Content-Type", "image/png");
-    const std::string etag = "\"" + std::string(name) + "\"";
-    MHD_add_response_header(r, "ETag", etag.c_str());
+    MHD_add_response_header(r, "ETag", http::strongEntityTag(name).c_str());
     MHD_add_response_header(r, "Cache-Control", "public, max-age=3600");
     return send(c, req, MHD_HTTP_OK, r, uint64_t(st.st_size));
   }
@@ -924,9 +882,8 @@ struct Server::State {
         // A declared length over the limit is refused before a byte is read.
         if (const char* length = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length")) {
           const uint64_t limit = req->upload ? self->config.maxUploadBytes : 65536;
-          char* end = nullptr;
-          const unsigned long long n = std::strtoull(length, &end, 10);
-          if (end && *end == 0 && n > limit)
+          const auto n = http::contentLength(length);
+          if (n && *n > limit)
             return self->sendError(c, *req, MHD_HTTP_CONTENT_TOO_LARGE, "the body is larger than " + std::to_string(limit) + " bytes");
         }
         if (req->upload) {
