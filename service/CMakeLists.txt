@@ -7,6 +7,7 @@ pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(SQLite3 REQUIRED)
 
 add_library(svodag_service
+  failure.cpp
   http.cpp
   paths.cpp
   child_output.cpp

@@ -93,12 +93,12 @@ Catalog::Catalog(std::string root) : root_(std::move(root)) {
 
 Catalog::~Catalog() { ::close(rootFd_); }
 
-std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) {
-  auto refuse = [&](const std::string& why) -> std::optional<DagInfo> {
-    if (error) *error = why;
+std::optional<DagInfo> Catalog::find(const std::string& id, Failure* failure) {
+  auto refuse = [&](FailureKind kind, const std::string& why) -> std::optional<DagInfo> {
+    if (failure) *failure = {kind, why};
     return std::nullopt;
   };
-  if (!isValidId(id)) return refuse("not a valid id");
+  if (!isValidId(id)) return refuse(FailureKind::BadName, "not a valid id");
   const std::string name = id + kExtension;
   // Non-blocking: a FIFO put here must not hold the request; a symlink or a
   // name that leads out of the root is not opened at all.
@@ -107,10 +107,10 @@ std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) 
   if (fd < 0 || ::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
     const bool outOfDescriptors = fd < 0 && (errno == EMFILE || errno == ENFILE);
     if (fd >= 0) ::close(fd);
-    if (outOfDescriptors) return refuse("out of file descriptors");
+    if (outOfDescriptors) return refuse(FailureKind::Unavailable, "out of file descriptors");
     std::lock_guard lock(mutex_);
     cache_.erase(id);
-    return refuse("no such DAG");
+    return refuse(FailureKind::NotFound, "no such DAG");
   }
   auto file = std::make_shared<const OpenFile>(fd);
   const FileIdentity identity = FileIdentity::of(st);
@@ -118,7 +118,7 @@ std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) 
     // The same file as when it was validated: nothing to read again.
     std::lock_guard lock(mutex_);
     if (auto it = cache_.find(id); it != cache_.end() && it->second.identity == identity) {
-      if (!it->second.info) return refuse(it->second.error);
+      if (!it->second.info) return refuse(FailureKind::InvalidFile, it->second.error);
       DagInfo info = *it->second.info;
       info.file = std::move(file);
       return info;
@@ -133,17 +133,17 @@ std::optional<DagInfo> Catalog::find(const std::string& id, std::string* error) 
   } catch (const Error& e) {
     // Out of descriptors, a failed mapping: not the file's fault. Not
     // remembered: the next request tries again.
-    if (e.kind() != ErrorKind::Format) return refuse(e.what());
+    if (e.kind() != ErrorKind::Format) return refuse(FailureKind::Unavailable, e.what());
     fresh.error = e.what();
   } catch (const std::bad_alloc&) {
-    return refuse("out of memory while validating " + name);
+    return refuse(FailureKind::Unavailable, "out of memory while validating " + name);
   } catch (const std::exception& e) {
     // Whatever else describing this one file throws refuses this file only.
     fresh.error = name + ": cannot describe it: " + e.what();
   }
   std::lock_guard lock(mutex_);
   Cached& cached = cache_[id] = std::move(fresh);
-  if (!cached.info) return refuse(cached.error);
+  if (!cached.info) return refuse(FailureKind::InvalidFile, cached.error);
   DagInfo info = *cached.info;
   info.file = std::move(file);
   return info;

@@ -22,6 +22,8 @@
 #include <string>
 #include <vector>
 
+#include "service/failure.h"
+
 namespace svodag::service {
 
 // An open file descriptor, closed when the last user lets go.
@@ -65,17 +67,19 @@ class Catalog {
 
   // The valid DAGs; one that cannot be described is left out, never fails the list.
   std::vector<DagInfo> list();
-  // nullopt: no such valid DAG (an invalid one is reported through `error`;
-  // "no such DAG" when there is none). Never throws for a file's sake.
-  // Takes the lock only around the cache, never while a file is validated.
-  std::optional<DagInfo> find(const std::string& id, std::string* error = nullptr);
+  // nullopt: no such valid DAG; `failure` says which kind and why (NotFound
+  // when there is no such file, InvalidFile when it fails validation,
+  // Unavailable when it cannot be read now, BadName for an invalid id).
+  // Never throws for a file's sake. Takes the lock only around the cache,
+  // never while a file is validated.
+  std::optional<DagInfo> find(const std::string& id, Failure* failure = nullptr);
   const std::string& root() const { return root_; }
 
  private:
   struct Cached {
     FileIdentity identity;
     std::optional<DagInfo> info;  // without `file`: each request brings its own
-    std::string error;
+    std::string error;            // why it is not valid (InvalidFile), when info is empty
   };
 
   std::string root_;

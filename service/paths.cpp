@@ -83,12 +83,12 @@ ResolvedPath resolveUnder(const std::string& root, std::string_view relative) {
   const auto realRoot = realPath(root);
   if (!realRoot) return out.error = "the folder it is relative to is gone", out;
   const auto real = realPath(*realRoot + "/" + std::string(relative));
-  if (!real) return out.notFound = true, out.error = "no such file", out;
+  if (!real) return out.kind = FailureKind::NotFound, out.error = "no such file", out;
   // Inside the root, after every symlink is followed.
   if (real->size() <= realRoot->size() + 1 || real->compare(0, realRoot->size(), *realRoot) != 0 || (*real)[realRoot->size()] != '/')
-    return out.notFound = true, out.error = "no such file", out;
+    return out.kind = FailureKind::NotFound, out.error = "no such file", out;
   struct stat st;
-  if (::stat(real->c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return out.notFound = true, out.error = "not a regular file", out;
+  if (::stat(real->c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return out.kind = FailureKind::NotFound, out.error = "not a regular file", out;
   out.path = *real;
   return out;
 }

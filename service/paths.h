@@ -7,6 +7,8 @@
 #include <string>
 #include <string_view>
 
+#include "service/failure.h"
+
 namespace svodag::service {
 
 // Opens `name` (one component) in the directory `dirFd` with `flags`, never
@@ -22,7 +24,7 @@ bool isValidId(std::string_view id);
 struct ResolvedPath {
   std::string path;   // absolute, symlinks resolved, inside the root
   std::string error;  // why not, when path is empty
-  bool notFound = false;  // the name was well-formed but names nothing (inside the root)
+  FailureKind kind = FailureKind::BadName;  // NotFound: well-formed, but names nothing inside the root
 };
 
 // `relative` under `root`: at most 1024 bytes, components of at most 255

@@ -34,6 +34,7 @@
 #include "core/error.h"
 #include "service/catalog.h"
 #include "service/child_output.h"
+#include "service/failure.h"
 #include "service/http.h"
 #include "service/jobs.h"
 #include "service/paths.h"
@@ -329,11 +330,11 @@ struct Server::State {
         return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
       }
       if (!isValidId(rest)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
-      std::string why;
-      const auto dag = catalog.find(rest, &why);
+      Failure failure;
+      const auto dag = catalog.find(rest, &failure);
       if (!dag) {
-        if (why == "no such DAG") return sendError(c, req, MHD_HTTP_NOT_FOUND, "no DAG " + rest);
-        return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "the DAG " + rest + " is not valid: " + why);
+        const std::string shown = failure.kind == FailureKind::NotFound ? "no DAG " + rest : "the DAG " + rest + " is not valid: " + failure.message;
+        return sendError(c, req, httpStatus(failure.kind), shown);
       }
       if (suffix == "/meta") return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
       if (suffix == "/preview.png") return preview(c, req, *dag);
@@ -654,7 +655,7 @@ struct Server::State {
       if (input.find('\0') != std::string::npos) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "NUL in the input path");
       const ResolvedPath resolved = resolveUnder(config.inputs, input);
       if (resolved.path.empty())
-        return sendError(c, req, resolved.notFound ? MHD_HTTP_NOT_FOUND : MHD_HTTP_BAD_REQUEST, "input \"" + input + "\": " + resolved.error);
+        return sendError(c, req, httpStatus(resolved.kind), "input \"" + input + "\": " + resolved.error);
       build.inputPath = resolved.path;
       build.inputName = input;
     } else {

@@ -1,0 +1,25 @@
+#pragma once
+// Why the service could not give what a request named, as a kind apart from
+// its words: the catalogue and the path checks report a kind, and the server
+// maps each kind to its status code in one place (httpStatus), so a reworded
+// message never changes a status.
+#include <string>
+
+namespace svodag::service {
+
+enum class FailureKind {
+  NotFound,     // well-formed, but names nothing: 404
+  BadName,      // not a name the service accepts (service/paths.h): 400
+  InvalidFile,  // the file is there and fails validation: 500
+  Unavailable,  // not the file's fault (out of descriptors, memory): 500
+};
+
+struct Failure {
+  FailureKind kind = FailureKind::NotFound;
+  std::string message;  // names the file and why, for the client
+};
+
+// The HTTP status code of each kind: the only place that decides it.
+unsigned httpStatus(FailureKind kind);
+
+}  // namespace svodag::service
