@@ -11,23 +11,20 @@
 #include "formats/svdag.h"
 #include "service/failure.h"
 #include "service/paths.h"
+#include "tests/support/scratch_folder.h"
 
 namespace svodag::service {
 namespace {
 
 namespace fs = std::filesystem;
 
-class CatalogTest : public ::testing::Test {
+class CatalogTest : public testing::ScratchFolder {
  protected:
   void SetUp() override {
-    root = (fs::temp_directory_path() /
-            ("svodag-catalog-" + std::to_string(::getpid()) + "-" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name()))
-               .string();
-    fs::remove_all(root);
+    ScratchFolder::SetUp();
+    root = dir + "/root";
     fs::create_directories(root);
   }
-  void TearDown() override { fs::remove_all(root); }
 
   // A valid DAG of `depth` levels, every node full: 8^(depth-2) × 64 voxels.
   void writeDag(const std::string& path, int depth) {

@@ -3,6 +3,7 @@
 #include "service/child_output.h"
 
 #include <fcntl.h>
+#include <sqlite3.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/file.h>
@@ -148,6 +149,11 @@ std::string errorForClients(const std::string& text, const std::string& root, co
 
 }  // namespace
 
+struct JobRunner::Database {
+  sqlite3* handle = nullptr;
+  ~Database() { sqlite3_close(handle); }
+};
+
 std::string jobStateName(JobState s) {
   switch (s) {
     case JobState::Queued: return "queued";
@@ -166,19 +172,20 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   std::filesystem::create_directories(config_.root + "/.work");
   std::filesystem::create_directories(config_.root + "/.uploads");
   const std::string path = dir + "/jobs.db";
-  if (sqlite3_open(path.c_str(), &db_) != SQLITE_OK) throw Error(ErrorKind::Io, path + ": cannot open the jobs database");
-  sqlite3_busy_timeout(db_, 5000);
+  db_ = std::make_unique<Database>();
+  if (sqlite3_open(path.c_str(), &db_->handle) != SQLITE_OK) throw Error(ErrorKind::Io, path + ": cannot open the jobs database");
+  sqlite3_busy_timeout(db_->handle, 5000);
   // WAL with full sync: a job the server answered 202 for survives a crash.
-  execute(db_, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;"
+  execute(db_->handle, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;"
                "CREATE TABLE IF NOT EXISTS jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL,"
                " state TEXT NOT NULL, request TEXT NOT NULL, error TEXT NOT NULL DEFAULT '',"
                " created REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0);");
   // Jobs a previous server left running are first in line: they resume.
-  Statement running(db_, "SELECT id FROM jobs WHERE state = 'running' ORDER BY seq");
+  Statement running(db_->handle, "SELECT id FROM jobs WHERE state = 'running' ORDER BY seq");
   while (running.step()) queue_.push_back(running.text(0));
-  Statement queued(db_, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
+  Statement queued(db_->handle, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
   while (queued.step()) queue_.push_back(queued.text(0));
-  execute(db_, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  execute(db_->handle, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
   // Uploads that no waiting job will read: cut short by a server that died
   // while receiving them, or left by one that died before it could delete.
   std::vector<std::string> keep;
@@ -220,7 +227,7 @@ void JobRunner::stop() {
 
 JobRunner::~JobRunner() {
   stop();
-  sqlite3_close(db_);
+  db_.reset();  // closed while the root is still ours
   ::close(rootLock_);
 }
 
@@ -237,7 +244,7 @@ std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
   std::lock_guard lock(mutex_);
   if (queue_.size() >= size_t(std::max(0, config_.maxQueued))) return std::nullopt;
   const std::string id = newId();
-  Statement insert(db_, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
+  Statement insert(db_->handle, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
   insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();
   queue_.push_back(id);
   wake_.notify_one();
@@ -245,7 +252,7 @@ std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
 }
 
 std::optional<JobStatus> JobRunner::loadLocked(const std::string& id) {
-  Statement select(db_, "SELECT state, request, error, created, started, finished FROM jobs WHERE id = ?");
+  Statement select(db_->handle, "SELECT state, request, error, created, started, finished FROM jobs WHERE id = ?");
   select.bind(1, id);
   if (!select.step()) return std::nullopt;
   JobStatus s;
@@ -275,7 +282,7 @@ bool JobRunner::cancel(const std::string& id) {
   const bool taken = live_.count(id) > 0;
   if (job->state == JobState::Queued && !taken) {
     std::erase(queue_, id);
-    Statement update(db_, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
+    Statement update(db_->handle, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
     if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
     removeWork(id);
@@ -290,11 +297,11 @@ bool JobRunner::cancel(const std::string& id) {
 void JobRunner::setState(const std::string& id, JobState state, const std::string& error) {
   std::lock_guard lock(mutex_);
   if (state == JobState::Running) {
-    Statement update(db_, "UPDATE jobs SET state = 'running', started = ? WHERE id = ?");
+    Statement update(db_->handle, "UPDATE jobs SET state = 'running', started = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
     return;
   }
-  Statement update(db_, "UPDATE jobs SET state = ?, error = ?, finished = ? WHERE id = ?");
+  Statement update(db_->handle, "UPDATE jobs SET state = ?, error = ?, finished = ? WHERE id = ?");
   update.bind(1, jobStateName(state)).bind(2, error).bind(3, now()).bind(4, id).step();
 }
 
@@ -470,7 +477,7 @@ std::map<std::string, uint64_t> JobRunner::countsByState() {
   std::lock_guard lock(mutex_);
   std::map<std::string, uint64_t> counts;
   for (JobState s : {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed, JobState::Cancelled}) counts[jobStateName(s)] = 0;
-  Statement select(db_, "SELECT state, COUNT(*) FROM jobs GROUP BY state");
+  Statement select(db_->handle, "SELECT state, COUNT(*) FROM jobs GROUP BY state");
   while (select.step()) counts[select.text(0)] = uint64_t(select.number(1));
   return counts;
 }

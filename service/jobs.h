@@ -13,12 +13,12 @@
 // ends (done, failed or cancelled), and a server that starts removes those no
 // waiting job owns. One server per root: the runner holds an exclusive lock
 // on ROOT/.svodag-serve/lock for its life, and a second one is refused.
-#include <sqlite3.h>
-
+// SQLite is jobs.cpp's alone: this header names only the runner's handle.
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -124,7 +124,8 @@ class JobRunner {
   int rootLock_ = -1;  // ROOT/.svodag-serve/lock, flock'ed for the runner's life
   std::mutex mutex_;  // the database, the queue and `live_`
   std::condition_variable wake_;
-  sqlite3* db_ = nullptr;
+  struct Database;  // the open SQLite database (jobs.cpp)
+  std::unique_ptr<Database> db_;
   std::vector<std::string> queue_;  // job ids, oldest first
   std::map<std::string, Live> live_;
   std::vector<std::thread> workers_;
