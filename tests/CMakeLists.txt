@@ -27,6 +27,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp
   ${PROJECT_SOURCE_DIR}/service/jobs_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/server_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)

@@ -1,0 +1,150 @@
+#include "service/server.h"
+
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "service/catalog.h"
+#include "service/jobs.h"
+#include "tests/support/scratch_folder.h"
+
+namespace svodag::service {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Response {
+  unsigned status = 0;
+  std::string head, body;
+  nlohmann::json json() const { return nlohmann::json::parse(body, nullptr, false); }
+};
+
+// The routes and the status each kind of failure gets, through a real
+// server on a free port (no build runs: the runner is never started).
+class ServerTest : public testing::ScratchFolder {
+ protected:
+  void SetUp() override {
+    ScratchFolder::SetUp();
+    fs::create_directories(dir + "/root");
+    fs::create_directories(dir + "/inputs/sub");
+    std::ofstream(dir + "/inputs/mesh.ply") << "ply";
+    std::ofstream(dir + "/root/broken.svdag")
+        << "not a DAG, and long enough to be read as the header of one ......";
+    RunnerConfig runner;
+    runner.root = dir + "/root";
+    runner.svodagBinary = "/bin/false";
+    jobs = std::make_unique<JobRunner>(runner);
+    catalog = std::make_unique<Catalog>(dir + "/root");
+    ServerConfig config;
+    config.root = dir + "/root";
+    config.inputs = dir + "/inputs";
+    config.port = 0;
+    server = std::make_unique<Server>(config, *catalog, *jobs);
+    server->start();
+  }
+  void TearDown() override {
+    server.reset();
+    jobs.reset();
+    catalog.reset();
+    ScratchFolder::TearDown();
+  }
+
+  Response request(const std::string& method, const std::string& target,
+                   const std::string& body = "", const std::string& headers = "") {
+    const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(uint16_t(server->port()));
+    ::inet_pton(AF_INET, "127.0.0.1", &address.sin_addr);
+    EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
+    const std::string text =
+        method + " " + target + " HTTP/1.1\r\nHost: test\r\nConnection: close\r\n" + headers +
+        (body.empty() ? "" : "Content-Length: " + std::to_string(body.size()) + "\r\n") + "\r\n" +
+        body;
+    EXPECT_EQ(::send(fd, text.data(), text.size(), MSG_NOSIGNAL), ssize_t(text.size()));
+    std::string all;
+    char buffer[4096];
+    for (ssize_t n; (n = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) all.append(buffer, size_t(n));
+    ::close(fd);
+    Response r;
+    const size_t end = all.find("\r\n\r\n");
+    r.head = all.substr(0, end);
+    r.body = end == std::string::npos ? "" : all.substr(end + 4);
+    if (all.rfind("HTTP/1.1 ", 0) == 0) r.status = unsigned(std::stoul(all.substr(9, 3)));
+    return r;
+  }
+
+  std::unique_ptr<JobRunner> jobs;
+  std::unique_ptr<Catalog> catalog;
+  std::unique_ptr<Server> server;
+};
+
+TEST_F(ServerTest, TheRoutesOfTheApi) {
+  EXPECT_EQ(request("GET", "/healthz").status, 200u);
+  EXPECT_EQ(request("HEAD", "/metrics").status, 200u);
+  const Response list = request("GET", "/v1/dags");
+  EXPECT_EQ(list.status, 200u);
+  EXPECT_EQ(list.json(), nlohmann::json::parse(R"({"dags":[]})"));  // the broken file is not listed
+  EXPECT_EQ(request("GET", "/v1/dags/").status, 200u);
+  EXPECT_EQ(request("OPTIONS", "/anything").status, 204u);
+  EXPECT_EQ(request("GET", "/nowhere").status, 404u);
+  EXPECT_EQ(request("GET", "/v1/dags/x/elsewhere").status, 404u);
+  const Response method = request("POST", "/v1/dags");
+  EXPECT_EQ(method.status, 405u);
+  EXPECT_NE(method.head.find("Allow: GET, HEAD"), std::string::npos) << method.head;
+  EXPECT_EQ(request("PUT", "/v1/builds").status, 405u);
+  EXPECT_EQ(request("POST", "/v1/builds/0123456789abcdef").status, 405u);
+}
+
+TEST_F(ServerTest, EachFailureKindHasItsStatus) {
+  const Response missing = request("GET", "/v1/dags/missing");
+  EXPECT_EQ(missing.status, 404u);
+  EXPECT_EQ(missing.json()["error"], "no DAG missing");
+  EXPECT_EQ(missing.json()["status"], 404);
+  for (const char* suffix : {"", "/meta", "/preview.png"}) {
+    const Response broken = request("GET", std::string("/v1/dags/broken") + suffix);
+    EXPECT_EQ(broken.status, 500u) << suffix;
+    const std::string error = broken.json()["error"];
+    EXPECT_EQ(error.rfind("the DAG broken is not valid: broken.svdag", 0), 0u)
+        << error;  // named relative to the root
+  }
+  EXPECT_EQ(request("GET", "/v1/dags/.hidden").status, 400u);
+  EXPECT_EQ(request("GET", "/v1/builds/0123456789abcdef").status, 404u);
+  EXPECT_EQ(request("DELETE", "/v1/builds/0123456789abcdef").status, 404u);
+  EXPECT_EQ(request("GET", "/v1/builds/.x").status, 400u);
+  const auto build = [&](const std::string& input) {
+    return request("POST", "/v1/builds", nlohmann::json{{"input", input}}.dump(),
+                   "Content-Type: application/json\r\n");
+  };
+  const Response absent = build("absent.ply");
+  EXPECT_EQ(absent.status, 404u);
+  EXPECT_EQ(absent.json()["error"], "input \"absent.ply\": no such file");
+  EXPECT_EQ(build("sub").status, 404u);
+  EXPECT_EQ(build("../inputs/mesh.ply").status, 400u);
+  EXPECT_EQ(build("/etc/passwd").status, 400u);
+  const Response accepted = build("mesh.ply");
+  EXPECT_EQ(accepted.status, 202u);
+  const std::string id = accepted.json()["id"];
+  const Response job = request("GET", "/v1/builds/" + id);
+  EXPECT_EQ(job.status, 200u);
+  EXPECT_EQ(job.json()["state"], "queued");
+  EXPECT_EQ(job.json()["input"], "mesh.ply");
+}
+
+TEST_F(ServerTest, MetricsCountByRouteTemplate) {
+  request("GET", "/v1/dags/missing");
+  request("GET", "/v1/dags/other");
+  const std::string metrics = request("GET", "/metrics").body;
+  EXPECT_NE(metrics.find("svodag_http_requests_total{route=\"/v1/dags/{id}\",status=\"404\"} 2\n"),
+            std::string::npos)
+      << metrics;
+}
+
+}  // namespace
+}  // namespace svodag::service
