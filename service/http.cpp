@@ -272,6 +272,15 @@ size_t percentDecode(char* text) {
 
 std::optional<uint64_t> contentLength(std::string_view value) { return digits(trim(value)); }
 
+Answer evaluate(const Preconditions& request, std::string_view etag, int64_t lastModified) {
+  if (request.ifNoneMatch ? noneMatchHits(*request.ifNoneMatch, etag)
+                          : request.ifModifiedSince && notModifiedSince(*request.ifModifiedSince, lastModified))
+    return Answer::NotModified;
+  if (!request.range || otherRangeUnit(*request.range)) return Answer::Whole;
+  if (request.ifRange && !ifRangeHolds(*request.ifRange, etag, lastModified)) return Answer::Whole;  // changed since
+  return Answer::Ranges;
+}
+
 std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view version) {
   int hosts = 0;
   std::vector<std::string_view> lengths, codings;

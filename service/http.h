@@ -73,6 +73,17 @@ bool ifRangeHolds(std::string_view field, std::string_view etag, int64_t lastMod
 // date; an unparsable date is ignored (false).
 bool notModifiedSince(std::string_view field, int64_t lastModified);
 
+// The conditional and range fields of a GET or HEAD, as they came.
+struct Preconditions {
+  std::optional<std::string> ifNoneMatch;  // all its lines, joined by ", "
+  std::optional<std::string> ifModifiedSince, range, ifRange;
+};
+enum class Answer { NotModified, Whole, Ranges };
+// RFC 9110 §13.2.2's order for a representation with `etag` and
+// `lastModified`: If-None-Match, else If-Modified-Since (304); then the
+// Range, unless If-Range no longer holds or the unit is not bytes (200).
+Answer evaluate(const Preconditions& request, std::string_view etag, int64_t lastModified);
+
 // Authorization holds exactly "Bearer TOKEN"; compared in time independent
 // of where the first difference lies.
 bool bearerTokenMatches(std::string_view authorization, std::string_view token);

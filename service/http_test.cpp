@@ -232,6 +232,31 @@ TEST(HttpContentLength, DigitsOnly) {
   EXPECT_FALSE(contentLength("1 2"));
 }
 
+TEST(HttpConditions, TheOrderOfRfc9110) {
+  const std::string etag = "\"0123456789abcdef\"";
+  const int64_t modified = 784111777;
+  const std::string at = "Sun, 06 Nov 1994 08:49:37 GMT", before = "Sun, 06 Nov 1994 08:49:36 GMT";
+  const auto answer = [&](Preconditions p) { return evaluate(p, etag, modified); };
+  EXPECT_EQ(answer({}), Answer::Whole);
+  EXPECT_EQ(answer({.ifNoneMatch = etag}), Answer::NotModified);
+  EXPECT_EQ(answer({.ifModifiedSince = at}), Answer::NotModified);
+  EXPECT_EQ(answer({.ifModifiedSince = before}), Answer::Whole);
+  // If-None-Match, when present, decides alone: If-Modified-Since is not read.
+  EXPECT_EQ(answer({.ifNoneMatch = "\"other\"", .ifModifiedSince = at}), Answer::Whole);
+  EXPECT_EQ(answer({.ifNoneMatch = "\"other\", " + etag, .ifModifiedSince = before}), Answer::NotModified);
+  // A 304 wins over a Range.
+  EXPECT_EQ(answer({.ifNoneMatch = etag, .range = "bytes=0-1"}), Answer::NotModified);
+  EXPECT_EQ(answer({.range = "bytes=0-1"}), Answer::Ranges);
+  EXPECT_EQ(answer({.range = "bytes=garbage"}), Answer::Ranges);  // parsed later: 400
+  EXPECT_EQ(answer({.range = "items=0-1"}), Answer::Whole);
+  EXPECT_EQ(answer({.range = "bytes=0-1", .ifRange = etag}), Answer::Ranges);
+  EXPECT_EQ(answer({.range = "bytes=0-1", .ifRange = at}), Answer::Ranges);
+  EXPECT_EQ(answer({.range = "bytes=0-1", .ifRange = "\"other\""}), Answer::Whole);
+  EXPECT_EQ(answer({.range = "bytes=0-1", .ifRange = "W/" + etag}), Answer::Whole);
+  EXPECT_EQ(answer({.range = "bytes=0-1", .ifRange = before}), Answer::Whole);
+  EXPECT_EQ(answer({.ifRange = etag}), Answer::Whole);  // If-Range without a Range: nothing to do
+}
+
 std::optional<unsigned> refused(const HeaderList& headers, const char* version = "HTTP/1.1") {
   const auto r = checkFraming(headers, version);
   if (r) {

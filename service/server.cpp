@@ -412,28 +412,30 @@ struct Server::State {
       MHD_add_response_header(r, "Cache-Control", "public, no-cache");  // cache, but revalidate: ids can be rebuilt
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
-    // RFC 9110 §13.2.2: If-None-Match, else If-Modified-Since; then If-Range.
+    http::Preconditions conditions;
     // If-None-Match is a list: all its lines, as one (libmicrohttpd's lookup gives the first).
-    std::optional<std::string> noneMatch;
     MHD_get_connection_values(
         c, MHD_HEADER_KIND,
         [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
-          auto* list = static_cast<std::optional<std::string>*>(cls);
-          if (strcasecmp(key, "If-None-Match") == 0) *list = (*list ? **list + ", " : std::string()) + (value ? value : "");
+          auto& list = static_cast<http::Preconditions*>(cls)->ifNoneMatch;
+          if (strcasecmp(key, "If-None-Match") == 0) list = (list ? *list + ", " : std::string()) + (value ? value : "");
           return MHD_YES;
         },
-        &noneMatch);
-    const char* modifiedSince = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Modified-Since");
-    if (noneMatch ? http::noneMatchHits(*noneMatch, etag) : modifiedSince && http::notModifiedSince(modifiedSince, modified)) {
+        &conditions);
+    const auto field = [&](const char* name) {
+      const char* value = MHD_lookup_connection_value(c, MHD_HEADER_KIND, name);
+      return value ? std::optional<std::string>(value) : std::nullopt;
+    };
+    conditions.ifModifiedSince = field("If-Modified-Since");
+    conditions.range = field("Range");
+    conditions.ifRange = field("If-Range");
+    const http::Answer answer = http::evaluate(conditions, etag, modified);
+    if (answer == http::Answer::NotModified) {
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
       headers(r);
       return send(c, req, MHD_HTTP_NOT_MODIFIED, r, 0);
     }
-    const char* range = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Range");
-    const char* ifRange = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "If-Range");
-    if (range && ifRange && !http::ifRangeHolds(ifRange, etag, modified)) range = nullptr;  // changed since: the whole file
-    if (range && http::otherRangeUnit(range)) range = nullptr;  // the whole file
-    if (!range) {
+    if (answer == http::Answer::Whole) {
       const int fd = ownDescriptor();
       if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
       MHD_Response* r = MHD_create_response_from_fd64(dag.bytes, fd);
@@ -442,7 +444,7 @@ struct Server::State {
       return send(c, req, MHD_HTTP_OK, r, dag.bytes);
     }
     std::string why;
-    const auto ranges = http::parseRanges(range, dag.bytes, why);
+    const auto ranges = http::parseRanges(*conditions.range, dag.bytes, why);
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
       return sendError(c, req, status, ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
