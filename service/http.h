@@ -75,8 +75,8 @@ bool notModifiedSince(std::string_view field, int64_t lastModified);
 
 // The conditional and range fields of a GET or HEAD, as they came.
 struct Preconditions {
-  std::optional<std::string> ifNoneMatch;  // all its lines, joined by ", "
-  std::optional<std::string> ifModifiedSince, range, ifRange;
+  std::optional<std::string> ifNoneMatch = {};  // all its lines, joined by ", "
+  std::optional<std::string> ifModifiedSince = {}, range = {}, ifRange = {};
 };
 enum class Answer { NotModified, Whole, Ranges };
 // RFC 9110 §13.2.2's order for a representation with `etag` and

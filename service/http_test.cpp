@@ -157,7 +157,7 @@ TEST(HttpMultipart, TheBodyOfRfc9110) {
 }
 
 TEST(HttpMultipart, BadBoundariesAreRefused) {
-  for (const std::string bad : {std::string(""), std::string(71, 'a'), std::string("ends in space "), std::string("a\r\nb"),
+  for (const std::string& bad : {std::string(""), std::string(71, 'a'), std::string("ends in space "), std::string("a\r\nb"),
                                 std::string("quo\"te"), std::string("semi;colon"), std::string("nul\0", 4)})
     EXPECT_THROW(multipartByteranges({{0, 0}}, 1, bad), std::invalid_argument) << bad;
   EXPECT_NO_THROW(multipartByteranges({{0, 0}}, 1, std::string(70, 'a')));
@@ -188,7 +188,7 @@ TEST(HttpDates, OutOfRangeOnesAreRefusedOrClamped) {
 TEST(HttpEntityTags, StrongTagsQuoteTheirOpaquePart) {
   EXPECT_EQ(strongEntityTag("0123456789abcdef"), "\"0123456789abcdef\"");
   EXPECT_EQ(strongEntityTag("a-512x512-35-20.png"), "\"a-512x512-35-20.png\"");
-  for (const std::string bad : {std::string("a\"b"), std::string("a b"), std::string("a\nb"), std::string("\x7f")})
+  for (const std::string& bad : {std::string("a\"b"), std::string("a b"), std::string("a\nb"), std::string("\x7f")})
     EXPECT_THROW(strongEntityTag(bad), std::invalid_argument) << bad;
   EXPECT_TRUE(noneMatchHits("W/" + strongEntityTag("x"), strongEntityTag("x")));
 }
