@@ -11,20 +11,16 @@
 #include "formats/svdag.h"
 #include "service/failure.h"
 #include "service/paths.h"
-#include "tests/support/scratch_folder.h"
+#include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
 namespace {
 
 namespace fs = std::filesystem;
 
-class CatalogTest : public testing::ScratchFolder {
+class CatalogTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    ScratchFolder::SetUp();
-    root = dir + "/root";
-    fs::create_directories(root);
-  }
+  void SetUp() override { fs::create_directories(root); }
 
   // A valid DAG of `depth` levels, every node full: 8^(depth-2) × 64 voxels.
   void writeDag(const std::string& path, int depth) {
@@ -51,7 +47,8 @@ class CatalogTest : public testing::ScratchFolder {
     return failure;
   }
 
-  std::string root;
+  testing::ScratchDir scratch{"svodag-catalog"};
+  std::string root = scratch.file("root");
 };
 
 TEST_F(CatalogTest, AValidDagIsDescribedAndListed) {

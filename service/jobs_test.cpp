@@ -15,7 +15,7 @@
 #include <thread>
 
 #include "core/error.h"
-#include "tests/support/scratch_folder.h"
+#include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
 namespace {
@@ -40,10 +40,9 @@ esac
 exit 9
 )SH";
 
-class JobsTest : public testing::ScratchFolder {
+class JobsTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    ScratchFolder::SetUp();
     fs::create_directories(dir + "/root");
     std::ofstream(dir + "/svodag") << kFakeSvodag;
     fs::permissions(dir + "/svodag", fs::perms::owner_all);
@@ -82,10 +81,12 @@ class JobsTest : public testing::ScratchFolder {
     return true;
   }
 
+  testing::ScratchDir scratch{"svodag-jobs"};
+  std::string dir = scratch.path().string();
+
   static bool reaches(JobRunner& jobs, const std::string& id, JobState state) {
     return eventually([&] { return jobs.status(id)->state == state; });
   }
-
 };
 
 TEST_F(JobsTest, ASubmittedJobWaitsWithItsRequest) {

@@ -12,7 +12,7 @@
 
 #include "service/catalog.h"
 #include "service/jobs.h"
-#include "tests/support/scratch_folder.h"
+#include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
 namespace {
@@ -27,10 +27,9 @@ struct Response {
 
 // The routes and the status each kind of failure gets, through a real
 // server on a free port (no build runs: the runner is never started).
-class ServerTest : public testing::ScratchFolder {
+class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    ScratchFolder::SetUp();
     fs::create_directories(dir + "/root");
     fs::create_directories(dir + "/inputs/sub");
     std::ofstream(dir + "/inputs/mesh.ply") << "ply";
@@ -52,7 +51,6 @@ class ServerTest : public testing::ScratchFolder {
     server.reset();
     jobs.reset();
     catalog.reset();
-    ScratchFolder::TearDown();
   }
 
   Response request(const std::string& method, const std::string& target,
@@ -80,6 +78,8 @@ class ServerTest : public testing::ScratchFolder {
     return r;
   }
 
+  testing::ScratchDir scratch{"svodag-server"};
+  std::string dir = scratch.path().string();
   std::unique_ptr<JobRunner> jobs;
   std::unique_ptr<Catalog> catalog;
   std::unique_ptr<Server> server;
