@@ -10,7 +10,6 @@
 
 #include "formats/svdag.h"
 #include "service/failure.h"
-#include "service/paths.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
@@ -113,20 +112,6 @@ TEST_F(CatalogTest, AChangedFileIsValidatedAgain) {
 
 TEST_F(CatalogTest, AMissingRootIsAnError) {
   EXPECT_THROW(Catalog(root + "/absent"), std::exception);
-}
-
-TEST_F(CatalogTest, InputPathsReportTheirKind) {
-  writeText(root + "/mesh.ply", "ply");
-  fs::create_directory(root + "/sub");
-  fs::create_symlink("/etc/passwd", root + "/out");
-  EXPECT_EQ(resolveUnder(root, "mesh.ply").path, fs::canonical(root + "/mesh.ply").string());
-  EXPECT_EQ(resolveUnder(root, "absent.ply").kind, FailureKind::NotFound);
-  EXPECT_EQ(resolveUnder(root, "sub").kind, FailureKind::NotFound);  // not a regular file
-  EXPECT_EQ(resolveUnder(root, "out").kind, FailureKind::NotFound);  // leads out of the root
-  EXPECT_EQ(resolveUnder(root, "../mesh.ply").kind, FailureKind::BadName);
-  EXPECT_EQ(resolveUnder(root, "/etc/passwd").kind, FailureKind::BadName);
-  EXPECT_EQ(resolveUnder(root, "a\x01.ply").kind, FailureKind::BadName);
-  EXPECT_FALSE(resolveUnder(root, "../mesh.ply").error.empty());
 }
 
 TEST(ServiceFailures, EachKindHasOneStatus) {

@@ -25,8 +25,10 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/child_output_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp
   ${PROJECT_SOURCE_DIR}/service/jobs_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/paths_test.cpp
   ${PROJECT_SOURCE_DIR}/service/server_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
