@@ -270,6 +270,10 @@ size_t percentDecode(char* text) {
   return size_t(out - text);
 }
 
+bool isMediaType(std::string_view contentType, std::string_view type) {
+  return equalsIgnoringCase(trim(contentType.substr(0, contentType.find(';'))), type);
+}
+
 std::optional<uint64_t> contentLength(std::string_view value) { return digits(trim(value)); }
 
 Answer evaluate(const Preconditions& request, std::string_view etag, int64_t lastModified) {

@@ -93,6 +93,11 @@ bool bearerTokenMatches(std::string_view authorization, std::string_view token);
 // followed by two hex digits is kept.
 size_t percentDecode(char* text);
 
+// Whether a Content-Type names `type` ("application/json"): compared
+// without regard to case, parameters (";charset=...") ignored (RFC 9110
+// §8.3.1). "application/jsonx" is another type.
+bool isMediaType(std::string_view contentType, std::string_view type);
+
 // A Content-Length that checkFraming let through: its byte count
 // (saturating at 2^64-1); nullopt when it is not 1*DIGIT.
 std::optional<uint64_t> contentLength(std::string_view value);

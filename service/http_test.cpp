@@ -221,6 +221,18 @@ TEST(HttpPercentDecoding, NeverANul) {
   EXPECT_EQ(decoded(""), "");
 }
 
+TEST(HttpMediaTypes, CaseAndParametersDoNotMatter) {
+  EXPECT_TRUE(isMediaType("application/json", "application/json"));
+  EXPECT_TRUE(isMediaType("Application/JSON", "application/json"));
+  EXPECT_TRUE(isMediaType("application/json; charset=utf-8", "application/json"));
+  EXPECT_TRUE(isMediaType(" application/json ;x=y", "application/json"));
+  EXPECT_FALSE(isMediaType("application/jsonx", "application/json"));
+  EXPECT_FALSE(isMediaType("application/json-seq", "application/json"));
+  EXPECT_FALSE(isMediaType("application/octet-stream", "application/json"));
+  EXPECT_FALSE(isMediaType("", "application/json"));
+  EXPECT_FALSE(isMediaType("application", "application/json"));
+}
+
 TEST(HttpContentLength, DigitsOnly) {
   EXPECT_EQ(contentLength("0"), 0u);
   EXPECT_EQ(contentLength(" 1234 "), 1234u);

@@ -881,7 +881,7 @@ struct Server::State {
         if (self->jobs.queued() + size_t(self->uploadsArriving.load()) >= size_t(std::max(0, self->jobs.maxQueued())))
           return self->queueFull(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
-        req->upload = !(type && std::string(type).rfind("application/json", 0) == 0);
+        req->upload = !(type && http::isMediaType(type, "application/json"));
         // A declared length over the limit is refused before a byte is read.
         if (const char* length = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length")) {
           const uint64_t limit = req->upload ? self->config.maxUploadBytes : 65536;

@@ -137,6 +137,16 @@ TEST_F(ServerTest, EachFailureKindHasItsStatus) {
   EXPECT_EQ(job.json()["input"], "mesh.ply");
 }
 
+TEST_F(ServerTest, AJsonBodyIsToldByItsMediaTypeInAnyCase) {
+  const std::string body = nlohmann::json{{"input", "absent.ply"}}.dump();
+  // Read as JSON (the input is looked for: 404), not as an upload (400: no format).
+  EXPECT_EQ(request("POST", "/v1/builds", body, "Content-Type: Application/JSON; charset=utf-8\r\n")
+                .status,
+            404u);
+  EXPECT_EQ(request("POST", "/v1/builds", body, "Content-Type: application/jsonx\r\n").status,
+            400u);
+}
+
 TEST_F(ServerTest, MetricsCountByRouteTemplate) {
   request("GET", "/v1/dags/missing");
   request("GET", "/v1/dags/other");
