@@ -1,9 +1,12 @@
 add_library(svodag_core
   crash_point.cpp
   dag.cpp
+  reduce.cpp
   svo.cpp
   voxel_set.cpp
 )
 add_library(svodag::core ALIAS svodag_core)
 target_include_directories(svodag_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(svodag_core PUBLIC SVODAG_VERSION="${PROJECT_VERSION}")
+# xxHash proposes candidates to the reduction's node table (reduce.cpp).
+target_link_libraries(svodag_core PRIVATE ${XXHASH_LIBRARY})

@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {

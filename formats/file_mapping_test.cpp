@@ -14,7 +14,7 @@
 #include "formats/mesh/mesh.h"
 #include "formats/mesh/triangle_stream.h"
 #include "formats/svdag.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/meshes.h"
 #include "tests/support/voxel_sets.h"
 

@@ -11,7 +11,7 @@
 
 #include "core/error.h"
 #include "formats/svdag_layout.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {

@@ -12,7 +12,7 @@
 #include "formats/stats.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {

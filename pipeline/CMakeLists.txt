@@ -11,7 +11,6 @@ add_library(svodag_pipeline
   merge.cpp
   partition.cpp
   progress.cpp
-  reduce.cpp
   tile.cpp
   voxelize.cpp
   workdir.cpp

@@ -36,7 +36,7 @@
 #include "core/parallel.h"
 #include "pipeline/partition.h"
 #include "pipeline/progress.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "pipeline/tile.h"
 #include "pipeline/voxelize.h"
 #include "pipeline/workdir.h"

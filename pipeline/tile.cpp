@@ -6,7 +6,7 @@
 
 #include "core/svo.h"
 #include "formats/svdag.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 
 namespace svodag {
 

@@ -19,7 +19,7 @@
 #include "core/morton.h"
 #include "core/svo.h"
 #include "core/voxel_set.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 
 namespace svodag {
 

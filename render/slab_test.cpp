@@ -13,7 +13,7 @@
 #include "core/svo.h"
 #include "core/voxel_set.h"
 #include "core/dag.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "render/trace.h"
 
 namespace svodag {

@@ -14,7 +14,7 @@
 #include "core/error.h"
 #include "core/morton.h"
 #include "core/voxel_set.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "core/svo.h"
 #include "render/render.h"
 #include "formats/encodings.h"

@@ -1,6 +1,7 @@
 # One test binary: the unit tests live beside the code they test.
 add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
@@ -17,7 +18,6 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
-  ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
@@ -32,6 +32,8 @@ target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOU
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
+add_test(NAME layering
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME cli_attack

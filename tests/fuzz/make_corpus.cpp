@@ -35,7 +35,7 @@
 #include "core/voxel_set.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 
 namespace {
 

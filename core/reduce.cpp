@@ -1,4 +1,4 @@
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 
 #include <xxhash.h>
 
