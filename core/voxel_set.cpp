@@ -26,11 +26,6 @@ void checkCanonical(const VoxelSet& set, const std::string& what) {
   }
 }
 
-void canonicalize(std::vector<Brick>& bricks) {
-  std::sort(bricks.begin(), bricks.end(), [](const Brick& a, const Brick& b) { return a.key < b.key; });
-  mergeEqualNeighbours(bricks);
-}
-
 void mergeEqualNeighbours(std::vector<Brick>& bricks) {
   size_t out = 0;
   for (size_t i = 0; i < bricks.size(); ++i) {

@@ -29,10 +29,8 @@ struct VoxelSet {
 // throws svodag::Error (Internal) naming `what` when the set is not canonical.
 void checkCanonical(const VoxelSet& set, const std::string& what);
 
-// Sorts bricks by key and merges duplicates (OR of masks), drops empty ones.
-void canonicalize(std::vector<Brick>& bricks);
-
-// The same for bricks already sorted by key: one linear pass.
+// Merges bricks of equal key (OR of masks) in bricks already sorted by key,
+// and drops empty ones: one linear pass.
 void mergeEqualNeighbours(std::vector<Brick>& bricks);
 
 // Builds the canonical set of the given voxel keys (any order, duplicates ok).

@@ -1,5 +1,8 @@
-# The .svdag container and the seed's encodings: light, no third-party headers
-# beyond xxhash and nlohmann-json (the fuzz target compiles these with clang).
+# The .svdag container, the seed's encodings and the mesh readers. Their
+# third-party libraries stay out of the public headers: xxHash and
+# nlohmann-json are used in .cpp files, Draco in mesh/draco.cpp only; OpenVDB
+# is in svodag_vdb below. The fuzz target compiles the .svdag reader's own
+# sources with clang (tests/fuzz/CMakeLists.txt).
 add_library(svodag_formats
   encodings.cpp
   file_io.cpp

@@ -121,11 +121,6 @@ void Progress::beginStage(const std::string& name, uint64_t total, const std::st
   wake_.notify_all();
 }
 
-void Progress::setTotal(uint64_t total) {
-  std::lock_guard guard(lock_);
-  total_ = total;
-}
-
 void Progress::endStage() {
   if (format_ == ProgressFormat::None) return;
   {

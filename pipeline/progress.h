@@ -42,8 +42,6 @@ class Progress {
   // A stage still running is ended first. The counters restart at 0, so
   // no thread may still be advancing the previous stage.
   void beginStage(const std::string& name, uint64_t total, const std::string& unit);
-  // The total once it is known, for stages that learn it part way.
-  void setTotal(uint64_t total);
 
   void advance(uint64_t amount = 1) { done_.fetch_add(amount, std::memory_order_relaxed); }
   void addTriangles(uint64_t n) { triangles_.fetch_add(n, std::memory_order_relaxed); }

@@ -32,8 +32,6 @@ VoxelMode parseMode(const std::string& name) {
   throw Error(ErrorKind::Usage, "--mode " + name + ": expected conservative, thin, sample or exact");
 }
 
-std::string fillName(Fill fill) { return fill == Fill::Solid ? "solid" : "surface"; }
-
 Fill parseFill(const std::string& name) {
   if (name == "solid") return Fill::Solid;
   if (name == "surface") return Fill::Surface;

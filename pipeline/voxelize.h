@@ -31,7 +31,6 @@ enum class Fill { Surface, Solid };
 
 std::string modeName(VoxelMode mode);
 VoxelMode parseMode(const std::string& name);  // throws Error (Usage)
-std::string fillName(Fill fill);
 Fill parseFill(const std::string& name);
 
 // A cubic grid of 2^depth voxels per axis whose corner is the bounds' minimum
