@@ -19,6 +19,7 @@
 //
 // The decoders are for round trips of these comparison encodings: they reject
 // truncated or out-of-range data but are not validators like the .svdag reader.
+// Each layout's offsets and sizes are defined once, in formats/encoding_layout.h.
 #include <cstdint>
 #include <span>
 #include <string>
@@ -55,5 +56,20 @@ VoxelSet decodeBreadthFirstSvo(std::span<const uint8_t> bytes, int depth);
 VoxelSet decodeMaskPointerDag(std::span<const uint8_t> bytes, int depth);
 
 VoxelSet decode(Encoding e, std::span<const uint8_t> bytes, int depth);
+
+// Where each level of a mask-pointer DAG encoding lies: the byte it starts
+// at and its size in u32 words, root first, the leaf level last; none for no
+// bytes. Throws Error (Format) unless the level count matches `depth`, the
+// sizes add up to the buffer exactly and the leaf level is whole leaves.
+struct MaskPointerDagLevel {
+  uint64_t at = 0;
+  uint64_t words = 0;
+};
+std::vector<MaskPointerDagLevel> maskPointerDagLevels(std::span<const uint8_t> bytes, int depth);
+
+// The levels of a mask-pointer DAG encoding in place, as a DagView over
+// `bytes` (which must outlive it); the leaves, when they do not lie 8-byte
+// aligned in memory, copied into `alignedLeaves`. Checks as above only.
+DagView viewMaskPointerDag(std::span<const uint8_t> bytes, int depth, std::vector<uint64_t>& alignedLeaves);
 
 }  // namespace svodag

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <bit>
-#include <cstring>
 #include <new>
 #include <type_traits>
 #include <thread>
@@ -12,6 +11,7 @@
 #include <sys/mman.h>
 
 #include "core/error.h"
+#include "formats/encoding_layout.h"
 #include "render/slab.h"
 #include "render/traverse.h"
 #include "render/traverse_wide.h"
@@ -21,13 +21,7 @@ namespace svodag {
 namespace {
 
 using detail::nonZeroBytes;
-
-template <class T>
-T load(const uint8_t* at) {
-  T value;
-  std::memcpy(&value, at, sizeof(T));
-  return value;
-}
+using encoding::load;
 
 // Set bits of an 8-bit mask below `octant`, by table: the portable build
 // has no POPCNT instruction, and a library call per child costs more.
@@ -188,9 +182,12 @@ class TracingDagTree {
   uint64_t used_ = 0;
 };
 
-// Pointer-only SVO: an interior node is 8 u32 word offsets (0: no child),
-// so its mask is read from all eight.
+// The SVO encodings are read through their layouts (formats/encoding_layout.h).
+// Pointer-only SVO: a node holds no mask, so it is read from all eight
+// child words.
 class PointerSvoTree {
+  using Layout = encoding::PointerSvo;
+
  public:
   using Ref = uint64_t;
   PointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {}
@@ -200,13 +197,14 @@ class PointerSvoTree {
   uint32_t mask(int level, Ref node) const {
     if (level >= depth_ - 2) return BrickLevels::mask(level, depth_, node);
     uint32_t m = 0;
-    for (int octant = 0; octant < 8; ++octant) m |= uint32_t(load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant))) != 0) << octant;
+    for (int octant = 0; octant < 8; ++octant)
+      m |= uint32_t(load<Layout::Word>(bytes_ + Layout::childAt(node, octant)) != Layout::kNoChild) << octant;
     return m;
   }
   Ref child(int level, Ref node, uint32_t, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    const uint64_t word = load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant)));
-    return level + 1 < depth_ - 2 ? word : load<uint64_t>(bytes_ + 4 * word);
+    const uint64_t word = load<Layout::Word>(bytes_ + Layout::childAt(node, octant));
+    return level + 1 < depth_ - 2 ? word : load<encoding::LeafMask>(bytes_ + Layout::leafAt(word));
   }
 
  private:
@@ -215,27 +213,29 @@ class PointerSvoTree {
   bool empty_;
 };
 
-// Mask-pointer SVO: u32 node count, then 5 bytes per interior node (mask,
-// index of the first child over all levels), then the leaves.
+// Mask-pointer SVO: a node's mask, and its first child's index over all
+// levels (interior nodes first, then leaves).
 class MaskPointerSvoTree {
+  using Layout = encoding::MaskPointerSvo;
+
  public:
   using Ref = uint64_t;
   MaskPointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
     if (!empty_) {
-      if (bytes.size() < 4) throw Error(ErrorKind::Format, "mask-pointer SVO: shorter than its header");
-      interiorCount_ = load<uint32_t>(bytes_);
+      if (bytes.size() < sizeof(Layout::Header)) throw Error(ErrorKind::Format, "mask-pointer SVO: shorter than its header");
+      interiorCount_ = load<Layout::Header>(bytes_).interiorNodes;
     }
   }
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
   Ref root() const { return 0; }
   uint32_t mask(int level, Ref node) const {
-    return level < depth_ - 2 ? bytes_[4 + 5 * node] : BrickLevels::mask(level, depth_, node);
+    return level < depth_ - 2 ? bytes_[Layout::nodeAt(node) + Layout::kMaskOffset] : BrickLevels::mask(level, depth_, node);
   }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    const uint64_t index = uint64_t(load<uint32_t>(bytes_ + 4 + 5 * node + 1)) + below(mask, octant);
-    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + 4 + 5 * interiorCount_ + 8 * (index - interiorCount_));
+    const uint64_t index = uint64_t(load<Layout::Index>(bytes_ + Layout::nodeAt(node) + Layout::kFirstChildOffset)) + below(mask, octant);
+    return level + 1 < depth_ - 2 ? index : load<encoding::LeafMask>(bytes_ + Layout::leafAt(interiorCount_, index));
   }
 
  private:
@@ -249,6 +249,8 @@ class MaskPointerSvoTree {
 // 1 + (set bits in the masks before i); the rank index holds that count at
 // every 8th node, and one 8-byte popcount finishes it.
 class BreadthFirstSvoTree {
+  using Layout = encoding::BreadthFirstSvo;
+
  public:
   using Ref = uint64_t;
   BreadthFirstSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
@@ -258,31 +260,35 @@ class BreadthFirstSvoTree {
     for (int l = 0; l < depth - 2; ++l) {
       if (levelStart + levelCount > bytes.size()) throw Error(ErrorKind::Format, "breadth-first SVO: masks run past the end");
       uint64_t next = 0;
-      for (uint64_t i = levelStart; i < levelStart + levelCount; ++i) next += uint64_t(std::popcount(bytes_[i]));
+      for (uint64_t i = levelStart; i < levelStart + levelCount; ++i) next += uint64_t(std::popcount(bytes_[Layout::maskAt(i)]));
       levelStart += levelCount;
       levelCount = next;
     }
     interiorCount_ = levelStart;
-    if (bytes.size() != interiorCount_ + 8 * levelCount)
+    if (bytes.size() != Layout::bytes(interiorCount_, levelCount))
       throw Error(ErrorKind::Format, "breadth-first SVO: the masks call for " + std::to_string(levelCount) + " leaves");
     rank_.resize(interiorCount_ / 8 + 1);
     uint64_t before = 0;
     for (uint64_t i = 0; i < interiorCount_; ++i) {
       if (i % 8 == 0) rank_[i / 8] = before;
-      before += uint64_t(std::popcount(bytes_[i]));
+      before += uint64_t(std::popcount(bytes_[Layout::maskAt(i)]));
     }
   }
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
   Ref root() const { return 0; }
-  uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? bytes_[node] : BrickLevels::mask(level, depth_, node); }
+  uint32_t mask(int level, Ref node) const {
+    return level < depth_ - 2 ? bytes_[Layout::maskAt(node)] : BrickLevels::mask(level, depth_, node);
+  }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    // The 8 masks from node & ~7 lie inside the buffer: the leaves follow.
+    // The 8 masks from node & ~7, one byte each, lie inside the buffer: the leaves follow.
+    static_assert(sizeof(Layout::Mask) == 1);
     const uint64_t lowBytes = (node & 7) == 0 ? 0 : ~uint64_t{0} >> (64 - 8 * (node & 7));
-    const uint64_t index = 1 + rank_[node / 8] + uint64_t(std::popcount(load<uint64_t>(bytes_ + (node & ~uint64_t{7})) & lowBytes)) +
+    const uint64_t index = 1 + rank_[node / 8] +
+                           uint64_t(std::popcount(load<uint64_t>(bytes_ + Layout::maskAt(node & ~uint64_t{7})) & lowBytes)) +
                            below(mask, octant);
-    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + interiorCount_ + 8 * (index - interiorCount_));
+    return level + 1 < depth_ - 2 ? index : load<encoding::LeafMask>(bytes_ + Layout::leafAt(interiorCount_, index - interiorCount_));
   }
   uint64_t indexBytes() const { return rank_.size() * sizeof(uint64_t); }
 
@@ -293,34 +299,6 @@ class BreadthFirstSvoTree {
   uint64_t interiorCount_ = 0;
   std::vector<uint64_t> rank_;
 };
-
-// The .svdag-style levels as the mask-pointer DAG encoding lays them out.
-// Leaves that do not lie 8-byte aligned in memory are copied to `aligned`.
-DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth, std::vector<uint64_t>& aligned) {
-  DagView view;
-  view.depth = depth;
-  if (bytes.empty()) return view;
-  const uint32_t levels = load<uint32_t>(bytes.data());
-  if (bytes.size() < 4 + 4 * uint64_t(levels) || int(levels) != depth - 1)
-    throw Error(ErrorKind::Format, "mask-pointer DAG: level count does not match depth " + std::to_string(depth));
-  uint64_t at = 4 + 4 * uint64_t(levels);
-  for (uint32_t l = 0; l < levels; ++l) {
-    const uint64_t words = load<uint32_t>(bytes.data() + 4 + 4 * l);
-    if (at + 4 * words > bytes.size()) throw Error(ErrorKind::Format, "mask-pointer DAG: level past the end");
-    const uint8_t* begin = bytes.data() + at;
-    if (l + 1 < levels)
-      view.interior.emplace_back(reinterpret_cast<const uint32_t*>(begin), size_t(words));  // 4-aligned: 4 + 4k bytes in
-    else if (reinterpret_cast<uintptr_t>(begin) % 8 == 0)
-      view.leaves = {reinterpret_cast<const uint64_t*>(begin), size_t(words / 2)};
-    else {
-      aligned.resize(size_t(words / 2));
-      std::memcpy(aligned.data(), begin, aligned.size() * 8);
-      view.leaves = aligned;
-    }
-    at += 4 * words;
-  }
-  return view;
-}
 
 // The cubes of level `stop` that hold voxels, merged into one box.
 template <class Tree>
@@ -498,7 +476,7 @@ std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uin
     }
     case Encoding::MaskPointerDag: {
       auto encoded = std::make_shared<EncodedDag>();
-      encoded->view = maskPointerDagView(bytes, depth, encoded->alignedLeaves);
+      encoded->view = viewMaskPointerDag(bytes, depth, encoded->alignedLeaves);
       DagTree tree(encoded->view);
       return std::make_unique<TreeTracer<DagTree>>(tree, bytes.size(), std::move(encoded));
     }
