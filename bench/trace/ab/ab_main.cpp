@@ -1,7 +1,8 @@
 // Same-process A/B of the encoded tracers: this tree's render/trace.cpp
 // against an older commit's, on the same bytes and rays, taken in turns.
 //   ab_encoded FILE.svdag [--size 512] [--rounds 7]
-// Prints a Markdown table (Mrays/s, best of the rounds) and fails unless
+// Prints a Markdown table (Mrays/s from the best of the rounds of each slice
+// of the frame) and fails unless
 // both give the same hits and steps for every ray. Built by ab_encoded.sh.
 #include <algorithm>
 #include <chrono>
@@ -45,9 +46,9 @@ std::vector<std::array<double, 3>> cameraRays(int depth, int size, std::array<do
 }
 
 double seconds(const ab::Tracer& tracer, const std::array<double, 3>& eye,
-               const std::vector<std::array<double, 3>>& rays, std::vector<ab::Hit>& hits) {
+               std::span<const std::array<double, 3>> rays, ab::Hit* hits) {
   const auto start = std::chrono::steady_clock::now();
-  tracer.trace(eye, rays, 64, hits.data());
+  tracer.trace(eye, rays, 64, hits);
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
@@ -82,16 +83,26 @@ int main(int argc, char** argv) {
     const auto oldTracer = ab::makeOld(int(e), bytes, dag.depth),
                newTracer = ab::makeNew(int(e), bytes, dag.depth);
     std::vector<ab::Hit> oldHits(rays.size()), newHits(rays.size());
-    double oldBest = INFINITY, newBest = INFINITY;
-    // In turns, the first of each pair alternating: a burst of load slows
-    // a round of both, and neither always runs on the other's warm caches.
-    for (int r = 0; r < rounds; ++r)
-      for (int turn = 0; turn < 2; ++turn) {
-        if ((r + turn) % 2 == 0)
-          oldBest = std::min(oldBest, seconds(*oldTracer, eye, rays, oldHits));
-        else
-          newBest = std::min(newBest, seconds(*newTracer, eye, rays, newHits));
-      }
+    // The frame in slices of 64 batches; each slice traced by both in
+    // turns, the first of each pair alternating, and its best time kept: a
+    // burst of load on a shared machine then costs one slice a turn, not a
+    // frame, and neither tracer always runs on the other's warm caches.
+    double oldBest = 0, newBest = 0;
+    constexpr size_t kSlice = 64 * 64;
+    for (size_t at = 0; at < rays.size(); at += kSlice) {
+      const std::span<const std::array<double, 3>> slice =
+          std::span(rays).subspan(at, std::min(kSlice, rays.size() - at));
+      double oldSlice = INFINITY, newSlice = INFINITY;
+      for (int r = 0; r < rounds; ++r)
+        for (int turn = 0; turn < 2; ++turn) {
+          if ((r + turn) % 2 == 0)
+            oldSlice = std::min(oldSlice, seconds(*oldTracer, eye, slice, oldHits.data() + at));
+          else
+            newSlice = std::min(newSlice, seconds(*newTracer, eye, slice, newHits.data() + at));
+        }
+      oldBest += oldSlice;
+      newBest += newSlice;
+    }
     same = same && oldHits == newHits;
     const double rate = double(rays.size()) / 1e6;
     const auto hits =
