@@ -15,7 +15,7 @@
 #include "core/error.h"
 #include "core/svo.h"
 #include "formats/svdag.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/scratch_dir.h"
 #include "tests/support/voxel_sets.h"
 
