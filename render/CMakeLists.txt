@@ -1,6 +1,10 @@
 # Ray traversal of the DAG and pictures of it.
 add_library(svodag_render
+  camera.cpp
+  primary_rays.cpp
   render.cpp
+  scene.cpp
+  shading.cpp
   slab.cpp
   trace.cpp
 )

@@ -4,7 +4,7 @@
 // and the libraries it brings (docs/memory.md).
 #include <string>
 
-#include "render/render.h"
+#include "render/image.h"
 
 namespace svodag {
 

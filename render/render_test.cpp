@@ -177,6 +177,68 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
     }
 }
 
+// Pictures pinned to the bit: a change of how the renderer is built (its
+// files, the walks in vector lanes) must not move a pixel or a step. The
+// hashes are those of the renderer before it was split by concern; they
+// hold on any processor (the vector lanes give the scalar bits) and change
+// only with the arithmetic, the compiler's or the C library's.
+namespace {
+uint64_t fnv1a(uint64_t h, const void* data, size_t bytes) {
+  for (size_t i = 0; i < bytes; ++i) h = (h ^ static_cast<const unsigned char*>(data)[i]) * 0x100000001b3ull;
+  return h;
+}
+uint64_t pictureHash(const Image& image, const RenderStats& stats) {
+  uint64_t h = 0xcbf29ce484222325ull;
+  for (const std::vector<float>* channel : {&image.rgb, &image.depth, &image.normal, &image.alpha})
+    h = fnv1a(h, channel->data(), channel->size() * sizeof(float));
+  for (uint64_t count : {stats.primaryRays, stats.shadowRays, stats.aoRays, stats.hits, stats.steps, stats.beams, stats.emptyBeams})
+    h = fnv1a(h, &count, sizeof(count));
+  return h;
+}
+}  // namespace
+
+TEST(Render, PicturesAndStepCountsKeepTheirBits) {
+  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
+                               {{90, 20, 100}, {120, 50, 101}}};
+  addScatteredVoxels(solids, 11, 200);
+  const Dag dag = dagOf(7, solids);
+  const auto inPlace = makeDagTracer(dag.view());
+  const auto copied = makeDagTracer(dag.view(), DagLayout::Tracing);
+  const WorldTransform transform{{1.5, -2, 0.25}, 0.5};
+  Scene fit;
+  fit.width = 83, fit.height = 61;
+  fit.effects.shadowSun = Vec3{0.3, 1, 0.2};
+  fit.effects.light = *fit.effects.shadowSun;
+  fit.effects.ao = AmbientOcclusion{8, 6};
+  Scene placed = lookAt({-20, 70, 90}, {30, 20, 30}, {0, 1, 0}, 57);
+  placed.effects.shading = Shading::Normal;
+  placed.effects.shadowSun = Vec3{-0.5, 0.8, 0.1};
+  placed.lodPixels = 2;
+  Scene depth = fit;
+  depth.camera.azimuthDegrees = 200, depth.camera.elevationDegrees = -30;
+  depth.effects = {};
+  depth.effects.shading = Shading::Depth;
+  depth.beams = false;
+  const std::vector<std::pair<const char*, Scene>> scenes = {{"fit", fit}, {"placed", placed}, {"depth", depth}};
+  std::string hashes;
+  for (const auto& [name, scene] : scenes)
+    for (const Tracer* tracer : {inPlace.get(), copied.get()}) {
+      RenderStats stats;
+      const Image image = render(*tracer, transform, scene, &stats);
+      char line[64];
+      std::snprintf(line, sizeof line, "%s %s %016llx\n", name, tracer == inPlace.get() ? "in-place" : "tracing",
+                    static_cast<unsigned long long>(pictureHash(image, stats)));
+      hashes += line;
+    }
+  EXPECT_EQ(hashes,
+            "fit in-place bdf3714196668c39\n"
+            "fit tracing 99f59b2de40f56e4\n"
+            "placed in-place 202f8c1e26719b15\n"
+            "placed tracing 95ba16070302dfd6\n"
+            "depth in-place 646168b9d22e7496\n"
+            "depth tracing 6d8c65d9b438ff70\n");
+}
+
 TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
   // The renderer traces a beam's shadow rays and a pixel's AO rays as one
   // batch each (the tracing layout walks the larger ones in vector lanes);
