@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/cpu_features.h"
 #include "core/error.h"
 
 namespace svodag {
@@ -75,8 +76,7 @@ namespace {
 void CameraRays::directions(int x0, int y0, int x1, int y1, Vec3* out) const {
   if (x1 - x0 > 8)
     throw Error(ErrorKind::Internal, "CameraRays::directions: more than 8 pixels across");
-  static const bool lanes = __builtin_cpu_supports("avx2");
-  if (lanes) return directionsInLanes(*this, x0, y0, x1, y1, out);
+  if (hasAvx2()) return directionsInLanes(*this, x0, y0, x1, y1, out);
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; ++x) *out++ = direction(x, y);
 }

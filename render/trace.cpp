@@ -11,6 +11,7 @@
 
 #include <sys/mman.h>
 
+#include "core/cpu_features.h"
 #include "core/error.h"
 #include "render/slab.h"
 #include "render/traverse.h"
@@ -406,7 +407,7 @@ class TreeTracer final : public Tracer {
     // a time keeps its state in registers and is faster. The wide walk
     // (vector lanes) beats both on a beam's rays.
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
-    lanes_ = ways_ == 0 && __builtin_cpu_supports("avx2");
+    lanes_ = ways_ == 0 && hasAvx2();
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
     if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }

@@ -1,5 +1,6 @@
 # One test binary: the unit tests live beside the code they test.
 add_executable(svodag_tests
+  ${PROJECT_SOURCE_DIR}/core/cpu_features_test.cpp
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
