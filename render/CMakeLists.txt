@@ -12,6 +12,9 @@ add_library(svodag::render ALIAS svodag_render)
 target_link_libraries(svodag_render
   PUBLIC svodag::core svodag::formats
   PRIVATE Threads::Threads nlohmann_json::nlohmann_json)
+# render/lanes.h's four-lane templates return vectors from functions that
+# are always inlined into avx2 ones: GCC's note on the vector ABI is moot.
+target_compile_options(svodag_render PRIVATE -Wno-psabi)
 
 # Pictures to files: OpenImageIO sits in a target of its own, so that only
 # the commands that write images load it (svodag-render, svodag-serve;

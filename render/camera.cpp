@@ -23,50 +23,50 @@ std::pair<double, double> distancesTo(const Box& box, const Vec3& eye) {
   return {std::max(0.0, centre - radius), centre + radius};
 }
 
-// (directionsInLanes below computes the same, operation for operation: a
-// change here is a change there.)
+namespace {
+
+// The ray through image point (x, y), for one x or four (the lanes of a
+// __m256d, render/lanes.h), so that a beam's directions are each pixel's
+// to the bit: u and v on the image plane, then the direction before it is
+// normalized, into d, and its squared length.
+template <class D>
+[[gnu::always_inline]] inline D across(const CameraRays& c, D x) {
+  return (2 * x / double(c.width) - 1) * c.tanHalfFov * c.aspect;
+}
+double down(const CameraRays& c, double y) { return (1 - 2 * y / c.height) * c.tanHalfFov; }
+template <class D>
+[[gnu::always_inline]] inline D unnormalized(const CameraRays& c, D u, double v, D (&d)[3]) {
+  for (int a = 0; a < 3; ++a)
+    d[a] = c.forward[size_t(a)] + (c.right[size_t(a)] * u + c.up[size_t(a)] * v);
+  return d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+}
+
+}  // namespace
+
 Vec3 CameraRays::directionAt(double x, double y) const {
-  const double u = (2 * x / width - 1) * tanHalfFov * aspect;
-  const double v = (1 - 2 * y / height) * tanHalfFov;
-  return normalize(add(forward, add(scale(right, u), scale(up, v))));
+  double d[3];
+  const double inverse = 1.0 / std::sqrt(unnormalized(*this, across(*this, x), down(*this, y), d));
+  return {d[0] * inverse, d[1] * inverse, d[2] * inverse};
 }
 
 namespace {
 
-// CameraRays::directionAt's arithmetic for four pixels of a row at once,
-// operation for operation (none fused; each is exactly rounded at any
-// width), so every direction is the same bits as the scalar one's.
+// directionAt for four pixels of a row at once.
 [[gnu::target("avx2")]] void directionsInLanes(const CameraRays& c, int x0, int y0, int x1, int y1,
                                                Vec3* out) {
-  const int across = x1 - x0;
-  __m256d across4[2];  // u of each column, the same on every row
-  for (int k = 0; k < across; k += 4) {
-    const __m256d x = _mm256_add_pd(_mm256_setr_pd(x0 + k, x0 + k + 1, x0 + k + 2, x0 + k + 3),
-                                    _mm256_set1_pd(0.5));
-    across4[k / 4] =
-        _mm256_mul_pd(_mm256_mul_pd(_mm256_sub_pd(_mm256_div_pd(_mm256_mul_pd(_mm256_set1_pd(2), x),
-                                                                _mm256_set1_pd(c.width)),
-                                                  _mm256_set1_pd(1)),
-                                    _mm256_set1_pd(c.tanHalfFov)),
-                      _mm256_set1_pd(c.aspect));
-  }
+  const int width = x1 - x0;
+  __m256d u[2];  // of each column, the same on every row
+  for (int k = 0; k < width; k += 4)
+    u[k / 4] = across(c, __m256d{double(x0 + k) + 0.5, double(x0 + k + 1) + 0.5,
+                                 double(x0 + k + 2) + 0.5, double(x0 + k + 3) + 0.5});
   for (int y = y0; y < y1; ++y) {
-    const double v = (1 - 2 * (y + 0.5) / c.height) * c.tanHalfFov;
-    for (int k = 0; k < across; k += 4) {
-      const __m256d u = across4[k / 4];
+    const double v = down(c, y + 0.5);
+    for (int k = 0; k < width; k += 4) {
       __m256d d[3];
-      for (int a = 0; a < 3; ++a)
-        d[a] = _mm256_add_pd(_mm256_set1_pd(c.forward[a]),
-                             _mm256_add_pd(_mm256_mul_pd(_mm256_set1_pd(c.right[a]), u),
-                                           _mm256_set1_pd(c.up[a] * v)));
-      const __m256d squared =
-          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
-                        _mm256_mul_pd(d[2], d[2]));
-      const __m256d inverse = _mm256_div_pd(_mm256_set1_pd(1), _mm256_sqrt_pd(squared));
+      const __m256d inverse = 1.0 / _mm256_sqrt_pd(unnormalized(c, u[k / 4], v, d));
       alignas(32) double lanes[3][4];
-      for (int a = 0; a < 3; ++a) _mm256_store_pd(lanes[a], _mm256_mul_pd(d[a], inverse));
-      for (int i = 0; i < 4 && k + i < across; ++i)
-        *out++ = {lanes[0][i], lanes[1][i], lanes[2][i]};
+      for (int a = 0; a < 3; ++a) _mm256_store_pd(lanes[a], d[a] * inverse);
+      for (int i = 0; i < 4 && k + i < width; ++i) *out++ = {lanes[0][i], lanes[1][i], lanes[2][i]};
     }
   }
 }

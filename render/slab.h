@@ -34,6 +34,7 @@
 
 #include "core/dag.h"
 #include "core/morton.h"
+#include "render/lanes.h"
 
 namespace svodag::detail {
 
@@ -57,21 +58,13 @@ constexpr uint32_t kNoSlab = 0;
 // Nodes 2^kLeastSlabShift = 8 voxels wide and more carry slabs.
 constexpr int kLeastSlabShift = 3;
 
-inline double slabNormalCoordinate(uint32_t code) { return std::min(1.0, (double(code) - 31.0) * (1.0 / 31.0)); }
-
-inline std::array<double, 3> slabNormal(uint32_t bits) {
-  const double a = slabNormalCoordinate(bits & 63), b = slabNormalCoordinate(bits >> 6 & 63);
-  return {(a + b) * 0.5, (a - b) * 0.5, 1.0 - std::max(std::abs(a), std::abs(b))};
-}
-
+// The arithmetic is slabPlanes' (render/lanes.h), the wide walk's too.
 inline Slab decodeSlab(uint32_t bits) {
-  Slab slab;
-  slab.n = slabNormal(bits);
-  const double least = std::min(slab.n[0], 0.0) + std::min(slab.n[1], 0.0);
-  slab.lo = least + double(bits >> 12 & 63) * (1.0 / 63.0);
-  slab.hi = least + 1.0 - double(bits >> 18 & 63) * (1.0 / 63.0);
-  return slab;
+  const detail::SlabPlanes<double> p =
+      detail::slabPlanes(double(bits & 63), double(bits >> 6 & 63), double(bits >> 12 & 63), double(bits >> 18 & 63));
+  return {{p.n[0], p.n[1], p.n[2]}, p.lo, p.hi};
 }
+inline std::array<double, 3> slabNormal(uint32_t bits) { return decodeSlab(bits).n; }
 
 // The code of the representable normal nearest to n (any length, either
 // sign, not zero), as bits 0-11.

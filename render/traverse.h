@@ -47,6 +47,7 @@
 #include <utility>
 
 #include "core/voxel_set.h"
+#include "render/lanes.h"
 #include "render/slab.h"
 #include "render/trace.h"
 
@@ -113,9 +114,9 @@ class RayWalk {
   // same state (every node on the path is present, and the start is on
   // one side of each of their mid-planes, whatever the rounding), only
   // after one step per level. Its hit is the same; its steps are fewer.
-  // (WideWalk::prepare, render/traverse_wide.h, sets rays up for the vector
-  // lanes with the same arithmetic, operation for operation: a change here
-  // is a change there.)
+  // (WideWalk::prepare, render/traverse_wide.h, sets rays up four at a time
+  // through the same formulas, render/lanes.h; only the choices are its
+  // own, lane masks for these branches.)
   bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
              double coneSlope, double tMin, const SharedStart* shared = nullptr, bool slabs = true) {
     result_ = RayHit{};
@@ -171,7 +172,7 @@ class RayWalk {
         if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return false;
         continue;
       }
-      const double t0 = (double(lo[a]) - mo[a]) * inv[a], t1 = (double(hi[a]) - mo[a]) * inv[a];
+      const double t0 = detail::planeTime(double(lo[a]), mo[a], inv[a]), t1 = detail::planeTime(double(hi[a]), mo[a], inv[a]);
       if (t0 > t_) t_ = t0, axis_ = a;
       tExit = std::min(tExit, t1);
     }
@@ -193,7 +194,7 @@ class RayWalk {
         speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
       }
     }
-    if constexpr (kSlabs) slabMargin_ = slabMargin(largestMagnitude(o), gridSize_), reach_ = largestMagnitude(speed_);
+    if constexpr (kSlabs) slabMargin_ = detail::slabMargin(largestMagnitude(o), double(gridSize_)), reach_ = largestMagnitude(speed_);
     c_ = {0, 0, 0};
     shift_ = depth_ - 1;
     starting_ = true;
@@ -203,7 +204,7 @@ class RayWalk {
       // Every level above the node is a child no smaller than it: no cone
       // may stop there, or the walk from the root would have.
       bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
-      const double margin = startMargin(largestMagnitude(o), t_, largestMagnitude(d), gridSize_);
+      const double margin = detail::startMargin(largestMagnitude(o), t_, largestMagnitude(d), double(gridSize_));
       for (int a = 0; a < 3; ++a) {
         const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
         inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
@@ -226,17 +227,6 @@ class RayWalk {
 
   bool allMoving() const { return allMoving_; }
 
-  // How far inside a shared start node a start point must lie: far above
-  // the rounding of every plane time that places it (about 1e-16 of the
-  // same terms): `origin` and `reach` are the largest magnitudes of the
-  // origin's coordinates and of the direction's components.
-  static double startMargin(double origin, double t, double reach, int64_t gridSize) {
-    return 1e-9 * (origin + t * reach + double(gridSize));
-  }
-  // How far outside a slab (times 1e-9 of the distance travelled, below)
-  // a ray must stay for the walk to cross the slab's node: far above the
-  // rounding of the slab test's sums (about 1e-16 of the same terms).
-  static double slabMargin(double origin, int64_t gridSize) { return 1e-9 * (origin + 2 * double(gridSize)); }
   static double largestMagnitude(const std::array<double, 3>& v) { return std::max({std::abs(v[0]), std::abs(v[1]), std::abs(v[2])}); }
   // The limit on t that start() sets for every ray with limit tMax.
   static double timeLimit(double tMax) { return std::min(tMax, std::numeric_limits<double>::max()); }
@@ -326,8 +316,8 @@ class RayWalk {
     // Chosen by arithmetic, not branches (the compiler branches on the
     // ternary form): which plane comes first is as good as random, and a
     // mispredicted branch costs more than the rest of the step.
-    const double tNearXY = std::min(e0, e1);  // e1 < e0 ? e1 : e0
-    const double tNext = std::min(tNearXY, e2);
+    const double tNearXY = minOf(e0, e1);  // e1 < e0 ? e1 : e0
+    const double tNext = minOf(tNearXY, e2);
     if (!(tNext <= tMax_)) return false;  // beyond the limit (or nowhere: no axis moves)
     const int64_t onZ = int64_t(e2 < tNearXY), onY = int64_t(e1 < e0) & (onZ ^ 1), onX = (onZ | onY) ^ 1;
     const int64_t n0 = c0 + (half & -onX), n1 = c1 + (half & -onY), n2 = c2 + (half & -onZ);
@@ -347,7 +337,7 @@ class RayWalk {
     return true;
   }
 
-  double planeTime(int a, int64_t k) const { return (double(k) - base_[size_t(a)]) * scale_[size_t(a)]; }
+  double planeTime(int a, int64_t k) const { return detail::planeTime(double(k), base_[size_t(a)], scale_[size_t(a)]); }
 
   // Trees whose nodes carry slabs (render/slab.h): Tree::slab(child).
   static constexpr bool kSlabs = requires(Ref ref) { Tree::slab(ref); };
@@ -356,34 +346,25 @@ class RayWalk {
   // mirrored corner c, first comes within the margin of the slab `bits`
   // of that cube: t_ when it starts there, a time a little before it meets
   // the slab, or kNoLimit when it stays on one side (then it touches none
-  // of the cube's voxels). About the cube's centre m the slab is
-  // lo - n.(1/2, 1/2, 1/2) <= n.(x - m) / size <= hi - n.(1/2, 1/2, 1/2),
-  // and the mirror only turns x - m round on the axes the ray runs
-  // backwards along: n.(x - m) = n'.(x' - m'), n' being n with those
-  // components negated; and n'.(x' - m') is linear in t, along + t * rate.
-  // (WideWalk computes the same, operation for operation.)
+  // of the cube's voxels). The arithmetic is slabSpan's (render/lanes.h),
+  // WideWalk's too.
   [[gnu::always_inline]] double slabEntry(uint32_t bits, int64_t c0, int64_t c1, int64_t c2, int64_t size) const {
     if (bits == kNoSlab) return t_;
     const Slab slab = decodeSlab(bits);
-    const double tExit = std::min(std::min(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
+    const double tExit = minOf(minOf(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
     const int64_t halfSize = size >> 1;
-    const std::array<double, 3> centre = {double(c0 + halfSize), double(c1 + halfSize), double(c2 + halfSize)};
-    double along = 0, rate = 0;
-    for (int a = 0; a < 3; ++a) {
-      const double n = flip_ >> a & 1 ? -slab.n[size_t(a)] : slab.n[size_t(a)];
-      along += n * (origin_[size_t(a)] - centre[size_t(a)]);
-      rate += n * speed_[size_t(a)];
-    }
+    const double centre[3] = {double(c0 + halfSize), double(c1 + halfSize), double(c2 + halfSize)};
+    double mirrored[3];
+    for (int a = 0; a < 3; ++a) mirrored[a] = flip_ >> a & 1 ? -slab.n[size_t(a)] : slab.n[size_t(a)];
     const double lift = (slab.n[0] + slab.n[1] + slab.n[2]) * 0.5;
-    const double atEntry = along + t_ * rate, atExit = along + tExit * rate;
-    const double width = double(size), margin = slabMargin_ + 1e-9 * tExit * reach_;
-    const double lo = width * (slab.lo - lift) - margin, hi = width * (slab.hi - lift) + margin;
-    if ((atEntry < lo && atExit < lo) || (atEntry > hi && atExit > hi)) return kNoLimit;
-    if (!(atEntry < lo || atEntry > hi)) return t_;  // also NaN
-    // It meets the nearer bound this long after t_, taken a little short
-    // (far above the rounding), and no later than it leaves the cube.
-    const double ahead = ((atEntry < lo ? lo : hi) - atEntry) / rate * (1 - 1e-9);
-    return ahead > 0 ? std::min(t_ + ahead, tExit) : t_;
+    const SlabSpan<double> span =
+        slabSpan(mirrored, lift, slab.lo, slab.hi, origin_, centre, speed_, double(size), t_, tExit, slabMargin_, reach_);
+    if ((span.atEntry < span.lo && span.atExit < span.lo) || (span.atEntry > span.hi && span.atExit > span.hi)) return kNoLimit;
+    if (!(span.atEntry < span.lo || span.atEntry > span.hi)) return t_;  // also NaN
+    // It meets the nearer bound this long after t_, and no later than it
+    // leaves the cube.
+    const double ahead = slabAhead(span, span.atEntry < span.lo ? span.lo : span.hi);
+    return ahead > 0 ? minOf(t_ + ahead, tExit) : t_;
   }
 
   // Into the child of the node with corner c whose children are 2^shift
@@ -455,7 +436,7 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
   const int depth = tree.depth();
   const int64_t gridSize = int64_t{1} << depth;
   // Twice the margin of RayWalk::start, so that a ray there passes its test.
-  const double margin = 2 * RayWalk<Tree>::startMargin(far, tMin, reach, gridSize);
+  const double margin = 2 * startMargin(far, tMin, reach, double(gridSize));
   for (int a = 0; a < 3; ++a) {
     lo[a] -= margin, hi[a] += margin;
     if (!(lo[a] >= 0 && hi[a] < double(gridSize))) return shared;  // also: no finite start point
@@ -551,10 +532,19 @@ struct Pyramid {
   const std::array<double, 4>& margin;
 };
 // Squared distance from p to the cube [lo, lo + size) along one axis,
-// added to sum: the one formula of beamStart.
-inline double addGapSquared(double sum, double p, double lo, double hi) {
-  const double gap = std::max({lo - p, p - hi, 0.0});
+// added to sum: the one formula of beamStart, for one child or four
+// (render/lanes.h).
+template <class D>
+[[gnu::always_inline]] inline D addGapSquared(D sum, D p, D lo, D hi) {
+  const D gap = maxOf(maxOf(lo - p, p - hi), splat<D>(0.0));
   return sum + gap * gap;
+}
+// Whether a child `width` wide lies outside a side plane of the pyramid by
+// more than the margin (its farthest corner's value below -margin), for
+// one child or four: a bool, or a mask in each lane.
+template <class D>
+[[gnu::always_inline]] inline auto outsideSidePlane(D nodeValue, D width, D offset, D margin) {
+  return nodeValue + width * offset < -margin;
 }
 // The children (a bit per octant) of the node with corner q, their cubes
 // `half` wide, that are not outside a side plane of the pyramid
@@ -565,7 +555,8 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
   uint32_t inside = 0;
   for (int octant = 0; octant < 8; ++octant) {
     bool out = false;
-    for (int i = 0; i < 4; ++i) out |= nodeValue[size_t(i)] + double(half) * p.offset[size_t(i)][size_t(octant)] < -p.margin[size_t(i)];
+    for (int i = 0; i < 4; ++i)
+      out |= outsideSidePlane(nodeValue[size_t(i)], double(half), p.offset[size_t(i)][size_t(octant)], p.margin[size_t(i)]);
     inside |= uint32_t(!out) << octant;
     double sum = 0;
     for (int a = 0; a < 3; ++a) {
@@ -576,16 +567,15 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
   }
   return inside;
 }
-// The same, the same operations, for octants 0-3 and 4-7 in AVX2 lanes.
+// The same, for octants 0-3 and 4-7 in AVX2 lanes.
 [[gnu::target("avx2")]] inline uint32_t childrenInPyramidInLanes(const Pyramid& p, const std::array<double, 4>& nodeValue,
                                                                  const std::array<int64_t, 3>& q, int64_t half, std::array<double, 8>& distances) {
   const __m256d width = _mm256_set1_pd(double(half)), zero = _mm256_setzero_pd();
-  __m256d out[2] = {zero, zero};
+  __m256i out[2] = {_mm256_setzero_si256(), _mm256_setzero_si256()};
   for (int i = 0; i < 4; ++i)
     for (int k = 0; k < 2; ++k)
-      out[k] = _mm256_or_pd(out[k], _mm256_cmp_pd(_mm256_add_pd(_mm256_set1_pd(nodeValue[size_t(i)]),
-                                                                _mm256_mul_pd(width, _mm256_loadu_pd(&p.offset[size_t(i)][size_t(4 * k)]))),
-                                                  _mm256_set1_pd(-p.margin[size_t(i)]), _CMP_LT_OQ));
+      out[k] |= __m256i(outsideSidePlane(_mm256_set1_pd(nodeValue[size_t(i)]), width, _mm256_loadu_pd(&p.offset[size_t(i)][size_t(4 * k)]),
+                                         _mm256_set1_pd(p.margin[size_t(i)])));
   // Octant bits on x and y within each half; z is the half.
   const __m256d onX = _mm256_setr_pd(0, 1, 0, 1), onY = _mm256_setr_pd(0, 0, 1, 1);
   for (int k = 0; k < 2; ++k) {
@@ -597,12 +587,11 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
       const __m256d lo = _mm256_add_pd(_mm256_set1_pd(double(q[size_t(a)])), _mm256_mul_pd(bit[a], width));
       const __m256d hi = _mm256_add_pd(lo, width);
       const __m256d apex = _mm256_set1_pd(p.apex[size_t(a)]);
-      const __m256d gap = _mm256_max_pd(_mm256_max_pd(_mm256_sub_pd(lo, apex), _mm256_sub_pd(apex, hi)), zero);
-      sum = _mm256_add_pd(sum, _mm256_mul_pd(gap, gap));
+      sum = addGapSquared(sum, apex, lo, hi);
     }
     _mm256_storeu_pd(&distances[size_t(4 * k)], sum);
   }
-  return uint32_t(~(_mm256_movemask_pd(out[0]) | _mm256_movemask_pd(out[1]) << 4)) & 0xff;
+  return uint32_t(~(_mm256_movemask_pd(_mm256_castsi256_pd(out[0])) | _mm256_movemask_pd(_mm256_castsi256_pd(out[1])) << 4)) & 0xff;
 }
 
 
