@@ -2,11 +2,14 @@
 // Arithmetic written once for one ray (double) and for four in the lanes of
 // an AVX2 register (__m256d: GCC's vector type, whose + - * / are the
 // lane-wise instructions, and a double operand is taken into every lane).
-// The scalar walk (traverse.h) and the wide walk (traverse_wide.h), and
-// the camera's one direction and its four (camera.cpp), compute through
-// these templates, so the two agree to the bit by construction rather
-// than by keeping two copies in step. Nothing is fused: -std=c++20 turns
-// contraction off and the avx2 target has no FMA.
+// The scalar walk (traverse.h), the wide walk's set-up (traverse_wide.h,
+// WideWalk::prepare), the beam bound's child test, a slab's decoding
+// (slab.h) and the camera's one direction and its four (camera.cpp)
+// compute through these templates, so one ray and four agree to the bit by
+// construction rather than by keeping two copies in step. The wide walk's
+// step alone writes them out in intrinsics, where the templates cost it
+// speed (traverse_wide.h says how much). Nothing is fused: -std=c++20
+// turns contraction off and the avx2 target has no FMA.
 //
 // The templates are inlined (always_inline) into their callers, so the
 // four-lane instances are compiled with the callers' avx2 target, and the

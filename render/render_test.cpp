@@ -283,7 +283,7 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
 }
 
 TEST(Render, ABeamsDirectionsAreEachPixelsToTheBit) {
-  // The lanes' arithmetic is the scalar one's, operation for operation:
+  // The lanes' arithmetic is the scalar one's template (camera.cpp):
   // beams at the image's edge (fewer than 8 or 4 pixels across), odd
   // sizes, wide and narrow fields of view, a tilted camera.
   const WorldTransform identity;

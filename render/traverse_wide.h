@@ -3,28 +3,35 @@
 // render/; only trace.cpp includes this, and calls it where the processor
 // has AVX2).
 //
-// The walk is RayWalk's, step for step: the same tie rules, the same count
-// of steps, so every hit is the scalar walk's to the bit. The arithmetic
-// is one definition for both (render/lanes.h: plane times, std::min's
-// rule, the margins, a slab's planes and the ray's span against them,
-// templates over double and __m256d). What changes is how a step is
-// taken: each lane's step is computed both ways, into the child and past
-// it, and the lane keeps the one its mask bit asks for. The scalar walk
-// branches on that bit, which is as good as random, and pays a
-// mispredicted branch on many of its steps; here there is no branch on it,
-// and four rays share the instructions. The two step functions stay two:
-// RayWalk's walks any tree (every encoding, cones, rays parallel to an
+// The walk is RayWalk's, step for step: the same plane times (the same
+// subtraction and multiplication, in the same order, never fused), the same
+// tie rules, the same count of steps, so every hit is the scalar walk's to
+// the bit. What changes is how a step is taken: each lane's step is
+// computed both ways, into the child and past it, and the lane keeps the
+// one its mask bit asks for. The scalar walk branches on that bit, which is
+// as good as random, and pays a mispredicted branch on many of its steps;
+// here there is no branch on it, and four rays share the instructions.
+//
+// What is shared and what is not. The set-up (prepare) computes through
+// render/lanes.h's templates, the scalar walk's own formulas over __m256d.
+// The step and its slab test (step, slabEntry) are written out in
+// intrinsics, the formulas of lanes.h's planeTime, minOf, slabPlanes and
+// slabSpan operation for operation: through the templates GCC made this
+// loop 5% larger and the walk 12-15% slower in CPU time (docs/tracing.md,
+// "One definition of the walks' arithmetic"). trace_test and slab_test
+// hold the two walks to the same hits and steps; lanes_test the templates
+// to the same bits in lanes as alone. The step functions themselves stay
+// two: RayWalk walks any tree (every encoding, cones, rays parallel to an
 // axis) a ray at a time in registers; this one reads the tracing layout's
-// blocks directly and keeps its lanes' stacks in memory (trace_test and
-// slab_test hold the two to the same hits and steps).
+// blocks directly and keeps its lanes' stacks in memory.
 //
 // The tree is the tracing layout's (TracingDagTree in trace.cpp): Ref is
 // the child's block index shifted over its 8-bit mask, a level above the
 // bricks the brick itself, and below that the 2x2x2 group's byte; entries()
 // gives the blocks. Rays with a cone are not walked here (the caller sees
 // to it). Rays are set up four at a time (prepare(): RayWalk::start's
-// formulas, in the node the batch shares where it can); the rare ray that does not move along all three axes is walked
-// alone by RayWalk.
+// formulas, in the node the batch shares where it can); the rare ray that
+// does not move along all three axes is walked alone by RayWalk.
 #include <immintrin.h>
 
 #include <array>
@@ -346,8 +353,9 @@ class WideWalk {
     __builtin_prefetch(entries + laneOf<k>(last));
   }
 
-  // RayWalk::slabEntry in each lane of `slabbed` (the same slabPlanes and
-  // slabSpan, render/lanes.h), for the cube `half` wide with centre `middle`, entered at t and left
+  // RayWalk::slabEntry in each lane of `slabbed`, operation for operation
+  // (slabPlanes and slabSpan in render/lanes.h, written out: see the top),
+  // for the cube `half` wide with centre `middle`, entered at t and left
   // at tNext (`base`: the lanes' mirrored origins): the lanes whose ray
   // passes by the slab (passBy), and the time each goes on from (from),
   // later than t in the lanes of `advance`.
@@ -358,25 +366,39 @@ class WideWalk {
   SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, const __m256d (&base)[3], __m256i slabBits, __m256i slabbed, const __m256d (&middle)[3],
                                         __m256i half, __m256d t, __m256d tNext) {
     const __m256i sixBits = _mm256_set1_epi64x(63);
-    const __m256d field[4] = {toDouble(_mm256_and_si256(slabBits, sixBits)), toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), sixBits)),
-                              toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), sixBits)),
-                              toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), sixBits))};
-    const auto slab = slabPlanes(field[0], field[1], field[2], field[3]);
-    const __m256d(&normal)[3] = slab.n;
-    const __m256d slabLo = slab.lo, slabHi = slab.hi, zeroD = _mm256_setzero_pd();
-    __m256d mirrored[3], speed[3];
-    for (int a = 0; a < 3; ++a) mirrored[a] = normal[a] * _mm256_load_pd(l.sign[a]), speed[a] = _mm256_load_pd(l.speed[a]);
-    const __m256d lift = (normal[0] + normal[1] + normal[2]) * 0.5;
-    const auto span = slabSpan(mirrored, lift, slabLo, slabHi, base, middle, speed, toDouble(half), t, tNext,
-                                            _mm256_load_pd(l.slabMargin), _mm256_load_pd(l.reach));
-    const __m256d atEntry = span.atEntry, atExit = span.atExit, lo = span.lo, hi = span.hi;
+    const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
+    const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+    const __m256d zeroD = _mm256_setzero_pd();
+    const __m256d ca = _mm256_min_pd(_mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, sixBits)), thirtyOne), overThirtyOne), unit);
+    const __m256d cb = _mm256_min_pd(
+        _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), sixBits)), thirtyOne), overThirtyOne), unit);
+    const __m256d normal[3] = {_mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit), _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
+                               _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
+    const __m256d least = _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
+    const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), sixBits)), overSixtyThree));
+    const __m256d slabHi =
+        _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), sixBits)), overSixtyThree));
+    __m256d along = zeroD, rate = zeroD;
+    for (int a = 0; a < 3; ++a) {
+      const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
+      along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(base[a], middle[a])));
+      rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
+    }
+    const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
+    const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
+    const __m256d width = toDouble(half);
+    const __m256d margin =
+        _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
+    const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, lift)), margin);
+    const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, lift)), margin);
     const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
     const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
                                         _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
-    const __m256d ahead = slabAhead(span, _mm256_blendv_pd(hi, lo, entryBelow));
+    const __m256d ahead =
+        _mm256_mul_pd(_mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate), _mm256_set1_pd(1 - 1e-9));
     const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove), _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
     SlabStep step;
-    step.from = _mm256_blendv_pd(t, minOf(t + ahead, tNext), meets);
+    step.from = _mm256_blendv_pd(t, _mm256_min_pd(_mm256_add_pd(t, ahead), tNext), meets);
     step.passBy = _mm256_and_si256(slabbed, asInts(misses));
     step.advance = _mm256_andnot_si256(step.passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(step.from, t, _CMP_GT_OQ))));
     return step;
@@ -446,9 +468,9 @@ class WideWalk {
     __m256d middle[3];
     for (int a = 0; a < 3; ++a) middle[a] = toDouble(_mm256_add_epi64(c[a], halfDown));
     __m256d e[3];
-    for (int a = 0; a < 3; ++a) e[a] = planeTime(toDouble(_mm256_add_epi64(c[a], half)), base[a], scale[a]);
-    const __m256d tNearXY = minOf(e[0], e[1]);  // e1 < e0 ? e1 : e0
-    const __m256d tNext = minOf(tNearXY, e[2]);
+    for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
+    const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
+    const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
 
     // The child's slab, as RayWalk::slabEntry: lanes whose ray passes by
     // its voxels go past it instead, lanes that meet the slab only inside
@@ -466,7 +488,7 @@ class WideWalk {
     const __m256i shiftDown = _mm256_sub_epi64(shift, one);
     __m256i cDown[3];
     for (int a = 0; a < 3; ++a) {
-      const __m256d m = planeTime(middle[a], base[a], scale[a]);
+      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(middle[a], base[a]), scale[a]);
       const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, tDown, _CMP_LT_OQ)),
                                              _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, tDown, _CMP_EQ_OQ))));
       cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
