@@ -57,10 +57,10 @@ namespace {
   const int width = x1 - x0;
   __m256d u[2];  // of each column, the same on every row
   for (int k = 0; k < width; k += 4)
-    u[k / 4] = across(c, __m256d{double(x0 + k) + 0.5, double(x0 + k + 1) + 0.5,
-                                 double(x0 + k + 2) + 0.5, double(x0 + k + 3) + 0.5});
+    u[k / 4] = across(c, __m256d{double(x0 + k) + c.sampleX, double(x0 + k + 1) + c.sampleX,
+                                 double(x0 + k + 2) + c.sampleX, double(x0 + k + 3) + c.sampleX});
   for (int y = y0; y < y1; ++y) {
-    const double v = down(c, y + 0.5);
+    const double v = down(c, y + c.sampleY);
     for (int k = 0; k < width; k += 4) {
       __m256d d[3];
       const __m256d inverse = 1.0 / _mm256_sqrt_pd(unnormalized(c, u[k / 4], v, d));
@@ -79,6 +79,14 @@ void CameraRays::directions(int x0, int y0, int x1, int y1, Vec3* out) const {
   if (hasAvx2()) return directionsInLanes(*this, x0, y0, x1, y1, out);
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; ++x) *out++ = direction(x, y);
+}
+
+std::pair<double, double> samplePoint(int i, int samples) {
+  const int n = int(std::lround(std::sqrt(samples)));
+  const int column = i % n, row = i / n;
+  // Cell (column, row); inside it the row's sub-column and the column's
+  // flipped sub-row, so no two samples share a row or a column of n^2.
+  return {(column * n + row + 0.5) / samples, (row * n + (n - 1 - column) + 0.5) / samples};
 }
 
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& box) {

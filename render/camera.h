@@ -27,7 +27,8 @@ struct CameraRays {
   Vec3 eye, forward, right, up;
   double tanHalfFov = 0, aspect = 1;
   int width = 1, height = 1;
-  Vec3 direction(int x, int y) const { return directionAt(x + 0.5, y + 0.5); }
+  double sampleX = 0.5, sampleY = 0.5;  // where in its pixel a pixel's ray goes through
+  Vec3 direction(int x, int y) const { return directionAt(x + sampleX, y + sampleY); }
   // Through any point of the image: pixel (x, y) spans [x, x + 1) x [y, y + 1).
   Vec3 directionAt(double x, double y) const;
   // direction(x, y) for the pixels x0 <= x < x1 (at most 8), y0 <= y < y1,
@@ -35,6 +36,11 @@ struct CameraRays {
   // processor has AVX2.
   void directions(int x0, int y0, int x1, int y1, Vec3* out) const;
 };
+// Sample `i` of `samples` (n x n) in a pixel [0, 1)^2: one in each of the
+// n x n cells, and one in each of the n^2 rows and columns (a rotated grid
+// for 4; the centre for 1), the same for every pixel.
+std::pair<double, double> samplePoint(int i, int samples);
+
 CameraRays cameraRays(const Scene& scene, const WorldTransform& transform, const Box& occupied);
 
 }  // namespace svodag

@@ -32,8 +32,10 @@ void writeImage(const Image& image, const std::string& path) {
     std::vector<float> channels(pixels * 8);
     for (size_t p = 0; p < pixels; ++p) {
       float* c = &channels[p * 8];
-      // OpenEXR's colour is premultiplied by alpha: 0 where nothing was hit.
-      for (size_t k = 0; k < 3; ++k) c[k] = image.rgb[p * 3 + k] * image.alpha[p], c[5 + k] = image.normal[p * 3 + k];
+      // OpenEXR's colour is premultiplied by alpha: the samples' colour
+      // without the background they missed onto (0 where nothing was hit).
+      for (size_t k = 0; k < 3; ++k)
+        c[k] = image.rgb[p * 3 + k] - (1 - image.alpha[p]) * kBackground[k], c[5 + k] = image.normal[p * 3 + k];
       c[3] = image.alpha[p];
       c[4] = image.depth[p];
     }

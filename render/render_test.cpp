@@ -20,6 +20,7 @@
 #include "core/svo.h"
 #include "core/voxel_set.h"
 #include "core/reduce.h"
+#include "render/shading.h"
 
 namespace svodag {
 
@@ -76,6 +77,26 @@ Scene lookAt(const Vec3& position, const Vec3& target, const Vec3& up, int size)
   scene.width = scene.height = size;
   return scene;
 }
+
+// Another tracer's rays one at a time (the default traceMany: each ray from
+// the root), its bricks, and no colours of its own.
+struct Forwarding : Tracer {
+  const Tracer& inner;
+  explicit Forwarding(const Tracer& t) : inner(t) {}
+  int depth() const override { return inner.depth(); }
+  RayHit trace(const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax, double cone, double tMin) const override {
+    return inner.trace(o, d, tMax, cone, tMin);
+  }
+  double beamStart(const std::array<double, 3>& o, const std::array<std::array<double, 3>, 4>& c, int64_t cell) const override {
+    return inner.beamStart(o, c, cell);
+  }
+  std::optional<std::array<uint64_t, 8>> bricksAt(const std::array<int64_t, 3>& corner) const override {
+    return inner.bricksAt(corner);
+  }
+  uint64_t bytes() const override { return inner.bytes(); }
+  const VoxelBox& bounds() const override { return inner.bounds(); }
+  const VoxelBox& occupied() const override { return inner.occupied(); }
+};
 
 size_t pixelOf(const Image& image, int x, int y) { return size_t(y) * size_t(image.width) + size_t(x); }
 
@@ -219,18 +240,35 @@ TEST(Render, PicturesAndStepCountsKeepTheirBits) {
   depth.effects = {};
   depth.effects.shading = Shading::Depth;
   depth.beams = false;
+  Scene sampled = fit;
+  sampled.samples = 4;
   const std::vector<std::pair<const char*, Scene>> scenes = {{"fit", fit}, {"placed", placed}, {"depth", depth}};
-  std::string hashes;
-  for (const auto& [name, scene] : scenes)
-    for (const Tracer* tracer : {inPlace.get(), copied.get()}) {
-      RenderStats stats;
-      const Image image = render(*tracer, transform, scene, &stats);
-      char line[64];
-      std::snprintf(line, sizeof line, "%s %s %016llx\n", name, tracer == inPlace.get() ? "in-place" : "tracing",
-                    static_cast<unsigned long long>(pictureHash(image, stats)));
-      hashes += line;
-    }
-  EXPECT_EQ(hashes,
+  auto hashesOf = [&](const std::vector<std::pair<const char*, Scene>>& scenes, Normals normals) {
+    std::string hashes;
+    for (auto [name, scene] : scenes)
+      for (const Tracer* tracer : {inPlace.get(), copied.get()}) {
+        scene.effects.normals = normals;
+        RenderStats stats;
+        const Image image = render(*tracer, transform, scene, &stats);
+        char line[64];
+        std::snprintf(line, sizeof line, "%s %s %016llx\n", name, tracer == inPlace.get() ? "in-place" : "tracing",
+                      static_cast<unsigned long long>(pictureHash(image, stats)));
+        hashes += line;
+      }
+    return hashes;
+  };
+  // Smooth normals (the default) and four samples per pixel.
+  EXPECT_EQ(hashesOf({{"fit", fit}, {"placed", placed}, {"depth", depth}, {"sampled", sampled}}, Normals::Smooth),
+            "fit in-place 803c08d577720b9a\n"
+            "fit tracing 64b547aeb198757c\n"
+            "placed in-place 202f8c1e26719b15\n"  // a cone's cubes keep their face normals
+            "placed tracing 95ba16070302dfd6\n"
+            "depth in-place f91a1344bfcf7562\n"  // the same grey, other normals in the image
+            "depth tracing 71e94037cb4cdf04\n"
+            "sampled in-place 0babe302105ac9f0\n"
+            "sampled tracing a842d9c1b08911b0\n");
+  // Face normals at one sample give the pictures from before both.
+  EXPECT_EQ(hashesOf(scenes, Normals::Face),
             "fit in-place bdf3714196668c39\n"
             "fit tracing 99f59b2de40f56e4\n"
             "placed in-place 202f8c1e26719b15\n"
@@ -244,20 +282,7 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
   // batch each (the tracing layout walks the larger ones in vector lanes);
   // a tracer that only knows trace() (the default traceMany, one ray at a
   // time from the root) must give the same pixels, to the bit.
-  struct OneAtATime final : Tracer {
-    const Tracer& inner;
-    explicit OneAtATime(const Tracer& t) : inner(t) {}
-    int depth() const override { return inner.depth(); }
-    RayHit trace(const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax, double cone, double tMin) const override {
-      return inner.trace(o, d, tMax, cone, tMin);
-    }
-    double beamStart(const std::array<double, 3>& o, const std::array<std::array<double, 3>, 4>& c, int64_t cell) const override {
-      return inner.beamStart(o, c, cell);
-    }
-    uint64_t bytes() const override { return inner.bytes(); }
-    const VoxelBox& bounds() const override { return inner.bounds(); }
-    const VoxelBox& occupied() const override { return inner.occupied(); }
-  };
+  using OneAtATime = Forwarding;
   std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
   addScatteredVoxels(solids, 11, 200);
   const Dag dag = dagOf(7, solids);
@@ -397,6 +422,7 @@ TEST(Render, AmbientOcclusionDarkensCornersOnlyAndIsTheSameOnAnyThreadCount) {
   Scene scene = lookAt({32.3, 150, 32.7}, {32.3, 0, 32.7}, {0, 0, -1}, 161);
   scene.effects.shading = Shading::Normal;  // green = the sky seen by a floor pixel
   scene.effects.ao = AmbientOcclusion{16, 4};
+  scene.effects.normals = Normals::Face;  // the floor's pixels are those with normal +y, up to the tower
   scene.threads = 1;
   RenderStats stats;
   const Image image = render(*tracer, identity, scene, &stats);
@@ -557,6 +583,209 @@ TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
   // Nothing but the two pictures: no temporary left behind.
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()), 2);
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+namespace {
+
+// The voxels of a ball: those whose centre lies within `radius` of `centre`.
+std::vector<Solid> ballOf(const Vec3& centre, double radius) {
+  std::vector<Solid> solids;
+  for (int64_t x = 0; x < 128; ++x)
+    for (int64_t y = 0; y < 128; ++y)
+      for (int64_t z = 0; z < 128; ++z) {
+        const Vec3 c = {x + 0.5, y + 0.5, z + 0.5};
+        if (length(sub(c, centre)) <= radius) solids.push_back({{x, y, z}, {x + 1, y + 1, z + 1}});
+      }
+  return solids;
+}
+
+double degreesBetween(const Vec3& a, const Vec3& b) {
+  return std::acos(std::clamp(dot(normalize(a), normalize(b)), -1.0, 1.0)) * 180 / M_PI;
+}
+
+}  // namespace
+
+TEST(Render, SmoothNormalsAreTheAxisOnFlatFacesAndNearABallsOwn) {
+  // A box: on every face, two voxels or more from its edges, the normal is
+  // the face's axis to the bit.
+  const Solid box{{16, 16, 16}, {48, 40, 44}};
+  const Dag boxDag = dagOf(6, {box});
+  const auto boxTracer = makeDagTracer(boxDag.view());
+  int faces = 0;
+  for (size_t a = 0; a < 3; ++a)
+    for (const int side : {-1, 1}) {
+      const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
+      for (int64_t u = box.lo[t1] + 2; u < box.hi[t1] - 2; ++u)
+        for (int64_t w = box.lo[t2] + 2; w < box.hi[t2] - 2; ++w) {
+          std::array<int64_t, 3> v;
+          v[a] = side < 0 ? box.lo[a] : box.hi[a] - 1, v[t1] = u, v[t2] = w;
+          Vec3 axis{0, 0, 0};
+          axis[a] = side;
+          const auto n = occupancyNormal(*boxTracer, v);
+          ASSERT_TRUE(n);
+          ASSERT_EQ(*n, axis) << "axis " << a << " side " << side << " at " << u << "," << w;
+          ++faces;
+        }
+    }
+  EXPECT_GT(faces, 2000);
+  // A lone voxel has no gradient: the face normal stands in.
+  const Dag lone = dagOf(6, {{{20, 20, 20}, {21, 21, 21}}});
+  EXPECT_FALSE(occupancyNormal(*makeDagTracer(lone.view()), {20, 20, 20}));
+
+  // A ball of radius 25 off the grid's centres: every voxel on its surface
+  // (with an empty face neighbour) against the normal of the sphere at the
+  // voxel's centre.
+  const Vec3 centre = {64.3, 63.83, 64.41};
+  const Dag ball = dagOf(7, ballOf(centre, 25));
+  const auto tracer = makeDagTracer(ball.view(), DagLayout::Tracing);
+  auto inside = [&](int64_t x, int64_t y, int64_t z) {
+    return length(sub(Vec3{x + 0.5, y + 0.5, z + 0.5}, centre)) <= 25;
+  };
+  double worst = 0, sum = 0;
+  int surface = 0;
+  for (int64_t x = 30; x < 100; ++x)
+    for (int64_t y = 30; y < 100; ++y)
+      for (int64_t z = 30; z < 100; ++z) {
+        if (!inside(x, y, z) || (inside(x + 1, y, z) && inside(x - 1, y, z) && inside(x, y + 1, z) &&
+                                 inside(x, y - 1, z) && inside(x, y, z + 1) && inside(x, y, z - 1)))
+          continue;
+        const auto n = occupancyNormal(*tracer, {x, y, z});
+        ASSERT_TRUE(n);
+        const double off = degreesBetween(*n, sub(Vec3{x + 0.5, y + 0.5, z + 0.5}, centre));
+        worst = std::max(worst, off), sum += off, ++surface;
+      }
+  EXPECT_GT(surface, 5000);
+  EXPECT_LT(worst, 13.0);             // the bound stated in docs/rendering.md
+  EXPECT_LT(sum / surface, 3.5);      // degrees, on average
+}
+
+TEST(Render, TheNormalChannelFollowsTheNormalsKey) {
+  // A ball seen from the side: with smooth normals the pixels' normals are
+  // near the sphere's where the ray hits, with face normals they are axes.
+  const Vec3 centre = {64.3, 63.83, 64.41};
+  const Dag ball = dagOf(7, ballOf(centre, 25));
+  const auto tracer = makeDagTracer(ball.view());
+  const WorldTransform identity;
+  Scene scene = lookAt({150, 90, 170}, {64, 64, 64}, {0, 1, 0}, 96);
+  const CameraRays camera = cameraRays(scene, identity, framingBox(*tracer));
+  for (const Normals normals : {Normals::Smooth, Normals::Face}) {
+    scene.effects.normals = normals;
+    const Image image = render(*tracer, identity, scene);
+    int hits = 0, axes = 0;
+    double sum = 0;
+    for (int y = 0; y < scene.height; ++y)
+      for (int x = 0; x < scene.width; ++x) {
+        const size_t p = pixelOf(image, x, y);
+        if (image.alpha[p] == 0) continue;
+        const Vec3 n = {image.normal[p * 3], image.normal[p * 3 + 1], image.normal[p * 3 + 2]};
+        const Vec3 at = add(camera.eye, scale(camera.direction(x, y), image.depth[p]));
+        sum += degreesBetween(n, sub(at, centre)), ++hits;
+        axes += std::abs(n[0]) + std::abs(n[1]) + std::abs(n[2]) == 1;
+      }
+    ASSERT_GT(hits, 2000);
+    if (normals == Normals::Smooth) {
+      EXPECT_LT(sum / hits, 7.0);   // the hit point's normal, not the voxel centre's
+      EXPECT_LT(axes, hits / 10);   // where the ball is flat around its poles
+    } else {
+      EXPECT_EQ(axes, hits);
+      EXPECT_GT(sum / hits, 15.0);
+    }
+  }
+}
+
+TEST(Render, SamplesPerPixelSmoothEdgesAndGiveTheSameBytesOnAnyThreadCount) {
+  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{60, 5, 60}, {61, 100, 61}}};
+  addScatteredVoxels(solids, 5, 300);
+  const Dag dag = dagOf(7, solids);
+  const auto tracer = makeDagTracer(dag.view(), DagLayout::Tracing);
+  const WorldTransform identity;
+  Scene scene;
+  scene.width = 91, scene.height = 67;
+  scene.samples = 4;
+  scene.effects.shadowSun = Vec3{0.3, 1, 0.2};
+  scene.effects.light = *scene.effects.shadowSun;
+  scene.effects.ao = AmbientOcclusion{4, 6};
+  scene.threads = 1;
+  RenderStats stats;
+  const Image one = render(*tracer, identity, scene, &stats);
+  EXPECT_EQ(stats.primaryRays, 4u * 91 * 67);
+  for (const int threads : {2, 3, 7}) {
+    scene.threads = threads;
+    const Image many = render(*tracer, identity, scene);
+    EXPECT_EQ(many.rgb, one.rgb) << threads;
+    EXPECT_EQ(many.alpha, one.alpha) << threads;
+    EXPECT_EQ(many.depth, one.depth) << threads;
+    EXPECT_EQ(many.normal, one.normal) << threads;
+  }
+  // Edge pixels are partly covered, in quarters.
+  size_t partly = 0;
+  for (const float a : one.alpha) {
+    EXPECT_TRUE(a == 0 || a == 0.25f || a == 0.5f || a == 0.75f || a == 1) << a;
+    partly += a > 0 && a < 1;
+  }
+  EXPECT_GT(partly, 100u);
+  // The samples: one per cell of the n x n and per row and column of n^2.
+  for (const int samples : {1, 4, 9, 16, 64}) {
+    const int n = int(std::lround(std::sqrt(samples)));
+    std::vector<int> columns(size_t(samples), 0), rows(size_t(samples), 0), cells(size_t(samples), 0);
+    for (int i = 0; i < samples; ++i) {
+      const auto [x, y] = samplePoint(i, samples);
+      ASSERT_TRUE(x > 0 && x < 1 && y > 0 && y < 1);
+      ++columns[size_t(x * samples)], ++rows[size_t(y * samples)], ++cells[size_t(int(y * n) * n + int(x * n))];
+    }
+    EXPECT_EQ(columns, std::vector<int>(size_t(samples), 1));
+    EXPECT_EQ(rows, std::vector<int>(size_t(samples), 1));
+    EXPECT_EQ(cells, std::vector<int>(size_t(samples), 1));
+  }
+  EXPECT_EQ(samplePoint(0, 1), std::make_pair(0.5, 0.5));
+  scene.samples = 3;
+  EXPECT_THROW(render(*tracer, identity, scene), Error);
+}
+
+TEST(Render, LambertTakesTheTracersColoursUnlessTheSceneTurnsThemOff) {
+  // A tracer with colours: red voxels below x = 32, blue from there.
+  struct Coloured final : Forwarding {
+    using Forwarding::Forwarding;
+    std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const override {
+      return hit.voxel[0] < 32 ? std::array<float, 3>{1, 0, 0} : std::array<float, 3>{0, 0, 1};
+    }
+  };
+  const Dag dag = dagOf(6, {{{8, 8, 8}, {56, 40, 40}}});
+  const auto plain = makeDagTracer(dag.view());
+  const Coloured coloured(*plain);
+  const WorldTransform identity;
+  Scene scene = lookAt({32, 60, 100}, {32, 24, 24}, {0, 1, 0}, 64);
+  const Image withColours = render(coloured, identity, scene);
+  scene.effects.colours = false;
+  const Image turnedOff = render(coloured, identity, scene);
+  const Image none = render(*plain, identity, scene);
+  EXPECT_EQ(turnedOff.rgb, none.rgb);
+  const CameraRays camera = cameraRays(scene, identity, framingBox(*plain));
+  int red = 0, blue = 0;
+  for (int y = 0; y < scene.height; ++y)
+    for (int x = 0; x < scene.width; ++x) {
+      const size_t p = pixelOf(withColours, x, y);
+      if (withColours.alpha[p] == 0) continue;
+      const float* c = &withColours.rgb[p * 3];
+      const float* d = &none.rgb[p * 3];
+      EXPECT_EQ(c[1], 0.0f);
+      const Vec3 at = add(camera.eye, scale(camera.direction(x, y), withColours.depth[p]));
+      if (at[0] < 31.9) {  // red, as bright as the default's red channel over its albedo
+        EXPECT_EQ(c[2], 0.0f);
+        EXPECT_NEAR(c[0], d[0] / 0.86f, 1e-6) << x << "," << y;
+        ++red;
+      } else if (at[0] > 32.1) {
+        EXPECT_EQ(c[0], 0.0f);
+        EXPECT_NEAR(c[2], d[2] / 0.70f, 1e-6) << x << "," << y;
+        ++blue;
+      }
+    }
+  EXPECT_GT(red, 300);
+  EXPECT_GT(blue, 300);
 }
 
 }  // namespace svodag

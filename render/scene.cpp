@@ -74,7 +74,8 @@ Scene parseScene(const std::string& text, const std::string& name,
     throw Error(ErrorKind::Usage,
                 name + ": not JSON: byte " + std::to_string(e.byte) + ": " + e.what());
   }
-  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "beams", "threads"});
+  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "beams", "samples",
+                  "threads"});
   Scene scene;
   if (!j.contains("dag") || !j["dag"].is_string() || j["dag"].get<std::string>().empty())
     r.fail("dag", "expected the path of a .svdag file");
@@ -89,6 +90,11 @@ Scene parseScene(const std::string& text, const std::string& name,
   if (j.contains("beams")) {
     if (!j["beams"].is_boolean()) r.fail("beams", "expected true or false");
     scene.beams = j["beams"].get<bool>();
+  }
+  if (j.contains("samples")) {
+    scene.samples = r.integer(j["samples"], "samples", 1, 64);
+    const int n = int(std::lround(std::sqrt(scene.samples)));
+    if (n * n != scene.samples) r.fail("samples", "must be a square: 1, 4, 9, 16, 25, 36, 49 or 64");
   }
   if (j.contains("threads")) scene.threads = r.integer(j["threads"], "threads", 0, 1024);
   if (j.contains("camera")) {
@@ -128,7 +134,7 @@ Scene parseScene(const std::string& text, const std::string& name,
   }
   if (j.contains("effects")) {
     const Json& e = j["effects"];
-    r.onlyKeys(e, "effects", {"shading", "light", "shadows", "ao"});
+    r.onlyKeys(e, "effects", {"shading", "light", "shadows", "ao", "normals", "colours"});
     Effects& fx = scene.effects;
     if (e.contains("shading")) {
       const std::string s = e["shading"].is_string() ? e["shading"].get<std::string>() : "";
@@ -140,6 +146,19 @@ Scene parseScene(const std::string& text, const std::string& name,
         fx.shading = Shading::Depth;
       else
         r.fail("effects.shading", "expected \"lambert\", \"normal\" or \"depth\"");
+    }
+    if (e.contains("normals")) {
+      const std::string n = e["normals"].is_string() ? e["normals"].get<std::string>() : "";
+      if (n == "smooth")
+        fx.normals = Normals::Smooth;
+      else if (n == "face")
+        fx.normals = Normals::Face;
+      else
+        r.fail("effects.normals", "expected \"smooth\" or \"face\"");
+    }
+    if (e.contains("colours")) {
+      if (!e["colours"].is_boolean()) r.fail("effects.colours", "expected true or false");
+      fx.colours = e["colours"].get<bool>();
     }
     if (e.contains("light")) fx.light = r.vector(e["light"], "effects.light", true);
     if (e.contains("shadows")) {

@@ -10,6 +10,11 @@
 namespace svodag {
 
 enum class Shading { Lambert, Normal, Depth };
+// Smooth: estimated at each hit from the set voxels around it (a gradient
+// of their occupancy, render/shading.h), so curved surfaces shade smoothly
+// instead of in the moire of the six face normals; Face: the face the ray
+// entered its voxel through.
+enum class Normals { Smooth, Face };
 
 struct Camera {
   bool fit = true;                         // frame the occupied voxels from azimuth/elevation
@@ -29,6 +34,8 @@ struct Effects {
   Vec3 light{0.3, 1.0, 0.5};      // direction towards the light, for Lambert
   std::optional<Vec3> shadowSun;  // hard shadows towards this direction (also the light)
   std::optional<AmbientOcclusion> ao;
+  Normals normals = Normals::Smooth;
+  bool colours = true;  // the voxels' colours (Tracer::colourAt) where the structure has them
 };
 
 struct Scene {
@@ -45,6 +52,10 @@ struct Scene {
   // far its pyramid is empty (Tracer::beamStart) and its rays start there.
   // The hits are the same either way; false traces every ray from the eye.
   bool beams = true;
+  // Samples per pixel (anti-aliasing), a square: 1, 4, 9 .. 64, on a fixed
+  // grid of n x n cells with one sample per row and column of the n^2
+  // (render/camera.h, samplePoint), averaged in sample order.
+  int samples = 1;
   int threads = 0;  // 0: one per core
 };
 
@@ -52,7 +63,8 @@ struct Scene {
 //   {"dag": "bunny.svdag", "camera": "fit", "width": 1024, "height": 1024,
 //    "effects": {"shading": "lambert", "shadows": {"sun": [0.3, 1, 0.2]},
 //                "ao": {"samples": 16, "radius": 8}}}
-// "lod": pixels (Scene::lodPixels) and "beams": false are optional.
+// "lod": pixels (Scene::lodPixels), "beams": false, "samples": n (per pixel)
+// and effects "normals": "smooth"|"face", "colours": true|false are optional.
 // `camera` is "fit", {"fit": true, "azimuth": .., "elevation": .., "fov": ..}
 // or {"position": [..], "target": [..], "up": [..], "fov": ..} in world units.
 // Unknown keys and values out of range are errors that name the file and

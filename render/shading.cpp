@@ -22,7 +22,70 @@ double uniform(uint64_t x) {
 // voxel they start from.
 constexpr double kFaceOffset = 1e-4;
 
+// A smooth normal further than this from the face's (cosine) is not the
+// surface's: a wall one voxel thin has no gradient across it, and a lone
+// voxel none at all. The face normal stands in.
+constexpr double kLeastAgreementWithFace = 0.2;
+
+constexpr int kReach = 2;  // the neighbourhood is 2 * kReach + 1 voxels wide
+constexpr int kSide = 2 * kReach + 1;
+
+// The Gaussian weight of offset (i, j, k), by |i|, |j|, |k|.
+const std::array<double, (kReach + 1) * (kReach + 1) * (kReach + 1)>& gradientWeights() {
+  static const auto table = [] {
+    std::array<double, (kReach + 1) * (kReach + 1) * (kReach + 1)> w{};
+    constexpr double kSigma = 1.5;  // voxels; the least error on a voxelized sphere (render_test.cpp)
+    for (int i = 0; i <= kReach; ++i)
+      for (int j = 0; j <= kReach; ++j)
+        for (int k = 0; k <= kReach; ++k)
+          w[size_t((i * (kReach + 1) + j) * (kReach + 1) + k)] =
+              std::exp(-(i * i + j * j + k * k) / (2 * kSigma * kSigma));
+    return w;
+  }();
+  return table;
+}
+
 }  // namespace
+
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v) {
+  // The 8x8x8 voxels from a multiple of 4 that hold the neighbourhood.
+  std::array<int64_t, 3> corner;
+  for (size_t a = 0; a < 3; ++a) corner[a] = (v[a] - kReach) >> 2 << 2;
+  const std::optional<std::array<uint64_t, 8>> bricks = tracer.bricksAt(corner);
+  if (!bricks) return std::nullopt;
+  std::array<int, kSide * kSide * kSide> set;  // [i][j][k], offsets i - kReach ...
+  for (int i = 0; i < kSide; ++i)
+    for (int j = 0; j < kSide; ++j)
+      for (int k = 0; k < kSide; ++k) {
+        const int64_t x = v[0] - kReach + i - corner[0], y = v[1] - kReach + j - corner[1],
+                      z = v[2] - kReach + k - corner[2];
+        const uint64_t brick = (*bricks)[size_t(x >> 2 | (y >> 2) << 1 | (z >> 2) << 2)];
+        const int group = int((x >> 1 & 1) | (y >> 1 & 1) << 1 | (z >> 1 & 1) << 2);
+        const int voxel = int((x & 1) | (y & 1) << 1 | (z & 1) << 2);
+        set[size_t((i * kSide + j) * kSide + k)] = int(brick >> (8 * group + voxel) & 1);
+      }
+  const auto& w = gradientWeights();
+  Vec3 n{0, 0, 0};
+  for (size_t a = 0; a < 3; ++a)
+    for (int i = -kReach; i <= kReach; ++i)
+      for (int j = -kReach; j <= kReach; ++j)
+        for (int k = -kReach; k <= kReach; ++k) {
+          std::array<int, 3> o = {i, j, k};
+          if (o[a] <= 0) continue;
+          auto at = [&](const std::array<int, 3>& p) {
+            return set[size_t(((p[0] + kReach) * kSide + p[1] + kReach) * kSide + p[2] + kReach)];
+          };
+          const int ahead = at(o);
+          o[a] = -o[a];
+          const int behind = at(o);
+          if (ahead != behind)
+            n[a] += double(behind - ahead) * -o[a] *
+                    w[size_t((std::abs(i) * (kReach + 1) + std::abs(j)) * (kReach + 1) + std::abs(k))];
+        }
+  const double l = length(n);
+  if (!(l > 0)) return std::nullopt;
+  return Vec3{n[0] / l, n[1] / l, n[2] / l};  // divided, not scaled: an axis stays exactly 1
+}
 
 Shader::Shader(const Tracer& tracer, const WorldTransform& transform, const Scene& scene,
                const CameraRays& camera, const Box& box, int threads, Image& image)
@@ -47,7 +110,8 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
   const size_t count = hits.size();
   // Each hit's face normal, and the point its secondary rays leave from:
   // the hit point, exactly on the face it entered, a little above it.
-  work.normal.resize(count), work.from.resize(count), work.sunVisible.assign(count, 1.0);
+  work.normal.resize(count), work.face.resize(count), work.from.resize(count),
+      work.sunVisible.assign(count, 1.0);
   work.shadowFrom.clear(), work.shadowPixel.clear();
   for (size_t i = 0; i < count; ++i) {
     const RayHit& h = hits[i];
@@ -57,8 +121,14 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
     n[a] = h.normalSign != 0 ? double(h.normalSign) : (directions[i][a] > 0 ? -1.0 : 1.0);
     Vec3 at = add(camera_.eye, scale(directions[i], h.t));
     if (h.normalSign != 0) at[a] = double(h.voxel[a] + (h.normalSign > 0 ? h.cubeSize : 0));
-    work.normal[i] = n;
+    work.face[i] = n;
     work.from[i] = add(at, scale(n, kFaceOffset));
+    // A smooth normal for a voxel entered through a face (not for a cone's
+    // cube, nor from inside).
+    if (fx_.normals == Normals::Smooth && h.normalSign != 0 && h.cubeSize == 1)
+      if (const std::optional<Vec3> smooth = occupancyNormal(tracer_, h.voxel))
+        if (dot(*smooth, n) > kLeastAgreementWithFace) n = *smooth;
+    work.normal[i] = n;
     if (fx_.shadowSun && dot(n, light_) > 0)
       work.shadowFrom.push_back(work.from[i]), work.shadowPixel.push_back(i);
   }
@@ -75,30 +145,33 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
   const int bw = x1 - x0;
   for (size_t i = 0; i < count; ++i) {
     const int x = x0 + int(i) % bw, y = y0 + int(i) / bw;
-    shade(mine, work, x, y, hits[i], work.normal[i], work.from[i], work.sunVisible[i]);
+    shade(mine, work, x, y, hits[i], work.normal[i], work.face[i], work.from[i],
+          work.sunVisible[i]);
   }
 }
 
 void Shader::shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, const Vec3& n,
-                   const Vec3& from, double sunVisible) {
+                   const Vec3& face, const Vec3& from, double sunVisible) {
+  // Each sample adds to the pixel; render() divides by their number.
   const size_t p = size_t(y) * size_t(width_) + size_t(x);
   float* rgb = &image_.rgb[p * 3];
   if (!h.hit) {
-    rgb[0] = 0.11f, rgb[1] = 0.118f, rgb[2] = 0.141f;
+    for (size_t c = 0; c < 3; ++c) rgb[c] += kBackground[c];
     return;
   }
   const size_t a = size_t(h.axis);
   double skyVisible = 1;
   if (fx_.ao) {
-    // Cosine-weighted directions over the hemisphere of the face.
+    // Cosine-weighted directions over the hemisphere of the face, drawn
+    // anew for each sample of the pixel.
     const size_t t1 = (a + 1) % 3, t2 = (a + 2) % 3;
     work.aoDirections.resize(size_t(fx_.ao->samples));
     for (int i = 0; i < fx_.ao->samples; ++i) {
-      const uint64_t seed = (uint64_t(p) << 12 | uint64_t(i)) * 2;
+      const uint64_t seed = (uint64_t(sample_) << 40 | uint64_t(p) << 12 | uint64_t(i)) * 2;
       const double r = std::sqrt(uniform(seed)), phi = 2 * M_PI * uniform(seed + 1);
       Vec3& d = work.aoDirections[size_t(i)];
       d = {0, 0, 0};
-      d[a] = n[a] * std::sqrt(std::max(1e-12, 1 - r * r));
+      d[a] = face[a] * std::sqrt(std::max(1e-12, 1 - r * r));
       d[t1] = r * std::cos(phi), d[t2] = r * std::sin(phi);
     }
     work.aoHits.resize(work.aoDirections.size());
@@ -114,7 +187,11 @@ void Shader::shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, c
     case Shading::Lambert: {
       const double direct = std::max(0.0, dot(n, light_)) * sunVisible;
       const double shade = 0.22 * skyVisible + 0.78 * direct;
-      colour = {0.86 * shade, 0.80 * shade, 0.70 * shade};
+      std::array<double, 3> albedo = {0.86, 0.80, 0.70};
+      if (fx_.colours)
+        if (const std::optional<std::array<float, 3>> c = tracer_.colourAt(h))
+          albedo = {(*c)[0], (*c)[1], (*c)[2]};
+      colour = {albedo[0] * shade, albedo[1] * shade, albedo[2] * shade};
       break;
     }
     case Shading::Normal:
@@ -127,10 +204,14 @@ void Shader::shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, c
       break;
     }
   }
-  for (size_t c = 0; c < 3; ++c) rgb[c] = float(std::clamp(colour[c], 0.0, 1.0));
-  image_.depth[p] = float(h.t * transform_.voxelSize);
-  for (size_t c = 0; c < 3; ++c) image_.normal[p * 3 + c] = float(n[c]);
-  image_.alpha[p] = 1;
+  for (size_t c = 0; c < 3; ++c) rgb[c] += float(std::clamp(colour[c], 0.0, 1.0));
+  // Depth and normal of the nearest sample (the first of equals).
+  const float depth = float(h.t * transform_.voxelSize);
+  if (depth < image_.depth[p]) {
+    image_.depth[p] = depth;
+    for (size_t c = 0; c < 3; ++c) image_.normal[p * 3 + c] = float(n[c]);
+  }
+  image_.alpha[p] += 1;
 }
 
 }  // namespace svodag

@@ -1,11 +1,15 @@
 #pragma once
 // The colour of each pixel from its primary hit, tracing the shadow and AO
-// rays the scene calls for, into the image. A beam's shadow rays are traced
+// rays the scene calls for, into the image: shaded with a smooth normal
+// (Normals::Smooth: the occupancy gradient of the 5x5x5 voxels around the
+// hit voxel, read from the tracer's bricks) or the face normal, and the
+// voxel's colour where the tracer has one. A beam's shadow rays are traced
 // as one batch (they leave points near each other, in one direction: the
 // tracer walks them in vector lanes), and so are each pixel's AO rays (they
 // leave one point, and start in the node beside it, found once for all of
 // them).
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -19,6 +23,13 @@
 
 namespace svodag {
 
+// The outward normal at voxel `v` from the set voxels of the 5x5x5 around
+// it (Tracer::bricksAt): minus the occupancy gradient, Gaussian-weighted
+// (sigma 1.5 voxels), each axis summed over pairs mirrored in that axis
+// alone, so a flat axis-aligned face gives its axis exactly. Nothing where
+// the tracer has no bricks or the gradient is zero.
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v);
+
 class Shader final : public PixelSink {
  public:
   struct alignas(64) Counts {  // one cache line per worker
@@ -30,26 +41,31 @@ class Shader final : public PixelSink {
   void beam(int worker, int x0, int y0, int x1, int y1, std::span<const Vec3> directions,
             std::span<const RayHit> hits) override;
 
+  // Which of the scene's samples per pixel the next beams are (0 first):
+  // each adds its share to the pixels (render() averages them at the end).
+  void setSample(int sample) { sample_ = sample; }
+
   // What each worker traced beyond the primary rays.
   const std::vector<Counts>& counts() const { return counts_; }
 
  private:
   // Per worker, reused from beam to beam.
   struct alignas(64) Scratch {
-    std::vector<Vec3> normal, from, shadowFrom, aoDirections;
+    std::vector<Vec3> normal, face, from, shadowFrom, aoDirections;  // normal: the one shaded with
     std::vector<double> sunVisible;
     std::vector<size_t> shadowPixel;
     std::vector<RayHit> shadowHits, aoHits;
   };
 
   void shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, const Vec3& n,
-             const Vec3& from, double sunVisible);
+             const Vec3& face, const Vec3& from, double sunVisible);
 
   const Tracer& tracer_;
   const WorldTransform& transform_;
   const Effects& fx_;
   const CameraRays& camera_;
   int width_;
+  int sample_ = 0;
   Image& image_;
   Vec3 light_;
   double nearT_ = 0, farT_ = 1;  // depth shading spans these distances from the eye

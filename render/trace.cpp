@@ -374,6 +374,30 @@ VoxelBox wholeGrid(int depth) {
   return {{0, 0, 0}, {size, size, size}};
 }
 
+// The bricks of the node at `corner` (its level's cube) that meet the 8x8x8
+// voxels from `lo`, into bricks[octant of the brick within them]: each node
+// on the way is visited once, so the eight share their descent.
+template <class Tree>
+void bricksIn(const Tree& tree, int level, typename Tree::Ref node, const std::array<int64_t, 3>& corner,
+              const std::array<int64_t, 3>& lo, std::array<uint64_t, 8>& bricks) {
+  if (level == tree.depth() - 2) {  // the node is the brick's mask
+    bricks[size_t((corner[0] - lo[0]) / 4 + (corner[1] - lo[1]) / 4 * 2 + (corner[2] - lo[2]) / 4 * 4)] = node;
+    return;
+  }
+  const int64_t half = int64_t{1} << (tree.depth() - level - 1);
+  const uint32_t mask = tree.mask(level, node);
+  for (int octant = 0; octant < 8; ++octant) {
+    if (!(mask >> octant & 1)) continue;
+    std::array<int64_t, 3> c;
+    bool meets = true;
+    for (size_t a = 0; a < 3; ++a) {
+      c[a] = corner[a] + (octant >> a & 1) * half;
+      meets = meets && c[a] < lo[a] + 8 && c[a] + half > lo[a];
+    }
+    if (meets) bricksIn(tree, level + 1, tree.child(level, node, mask, octant), c, lo, bricks);
+  }
+}
+
 // `keep` holds whatever the tree points into that nobody else owns.
 template <class Tree>
 class TreeTracer final : public Tracer {
@@ -409,6 +433,13 @@ class TreeTracer final : public Tracer {
   double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
                    int64_t cellSize) const override {
     return detail::beamStart(tree_, bounds_, origin, corners, cellSize, lanes_);
+  }
+  std::optional<std::array<uint64_t, 8>> bricksAt(const std::array<int64_t, 3>& corner) const override {
+    for (const int64_t c : corner)
+      if (c % 4 != 0) throw Error(ErrorKind::Internal, "bricksAt: a corner off the bricks' grid");
+    std::array<uint64_t, 8> bricks{};
+    if (!tree_.empty()) bricksIn(tree_, 0, tree_.root(), {0, 0, 0}, corner, bricks);
+    return bricks;
   }
   uint64_t bytes() const override { return bytes_; }
   const VoxelBox& bounds() const override { return bounds_; }

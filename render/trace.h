@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 
@@ -112,6 +113,20 @@ class Tracer {
                            int64_t cellSize) const {
     return 0;
   }
+  // The set voxels of the 8x8x8 voxels from `corner` (each coordinate a
+  // multiple of 4): its eight 4x4x4 bricks in octant order (x the low bit),
+  // each as the leaf level's 64-bit mask (core/dag.h: bit 8 * group +
+  // voxel, each an octant of 2x2x2), 0 where empty or outside the grid.
+  // What smooth normals are estimated from (render/shading.h): one descent
+  // for the eight. A tracer that cannot tell returns nothing, and its
+  // pictures keep face normals.
+  virtual std::optional<std::array<uint64_t, 8>> bricksAt(const std::array<int64_t, 3>& corner) const {
+    return std::nullopt;
+  }
+  // The colour (linear RGB in [0, 1]) of the voxel a primary ray hit, where
+  // the structure carries colours; nothing where it does not (no .svdag
+  // does yet). Lambert shading takes it as the surface's albedo.
+  virtual std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const { return std::nullopt; }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
   // What rays are clipped to: cubes of 1/128 of the grid (VoxelBox).

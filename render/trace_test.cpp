@@ -130,6 +130,22 @@ double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels, const 
   return best;
 }
 
+// Every tracer of one set of voxels: the DAG in place and copied for
+// tracing, and each encoding (which `encoded` holds while they trace it).
+struct EveryTracer {
+  std::vector<std::vector<uint8_t>> encoded;
+  std::vector<std::unique_ptr<Tracer>> tracers;
+  EveryTracer(const Svo& svo, const Dag& dag, int depth)
+      : encoded{encodePointerSvo(svo), encodeMaskPointerSvo(svo), encodeBreadthFirstSvo(svo), encodeMaskPointerDag(dag.view())} {
+    tracers.push_back(makeDagTracer(dag.view()));
+    tracers.push_back(makeDagTracer(dag.view(), DagLayout::Tracing));
+    tracers.push_back(makeEncodedTracer(Encoding::PointerSvo, encoded[0], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerSvo, encoded[1], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::BreadthFirstSvo, encoded[2], depth));
+    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerDag, encoded[3], depth));
+  }
+};
+
 TEST(Trace, EveryTracerFindsTheExactBoxOfTheSetVoxels) {
   // Small clusters anywhere in a 2^9 grid, where the coarse clipping box
   // (cubes of 4 voxels here) is larger: the box must be exact to the voxel.
@@ -150,15 +166,8 @@ TEST(Trace, EveryTracerFindsTheExactBoxOfTheSetVoxels) {
     keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
     const Svo svo = buildSvo(voxelSetFromKeys(depth, keys));
     const Dag dag = reduceToDag(svo);
-    std::vector<std::vector<uint8_t>> encoded = {encodePointerSvo(svo), encodeMaskPointerSvo(svo), encodeBreadthFirstSvo(svo),
-                                                 encodeMaskPointerDag(dag.view())};
-    std::vector<std::unique_ptr<Tracer>> tracers;
-    tracers.push_back(makeDagTracer(dag.view()));
-    tracers.push_back(makeDagTracer(dag.view(), DagLayout::Tracing));
-    tracers.push_back(makeEncodedTracer(Encoding::PointerSvo, encoded[0], depth));
-    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerSvo, encoded[1], depth));
-    tracers.push_back(makeEncodedTracer(Encoding::BreadthFirstSvo, encoded[2], depth));
-    tracers.push_back(makeEncodedTracer(Encoding::MaskPointerDag, encoded[3], depth));
+    const EveryTracer every(svo, dag, depth);
+    const std::vector<std::unique_ptr<Tracer>>& tracers = every.tracers;
     for (size_t t = 0; t < tracers.size(); ++t) {
       EXPECT_EQ(tracers[t]->occupied().lo, expected.lo) << "trial " << trial << " tracer " << t;
       EXPECT_EQ(tracers[t]->occupied().hi, expected.hi) << "trial " << trial << " tracer " << t;
@@ -561,6 +570,55 @@ TEST(Trace, DeepGrids) {
     EXPECT_EQ(h.voxel, (std::array<int64_t, 3>{corner, corner + 1, corner + 1}));  // (corner, corner + 1, corner) is empty
     EXPECT_EQ(h.steps, 5u);
   }
+}
+
+TEST(Trace, EveryTracerGivesTheBricksAroundAnyCornerAsTheVoxelsAre) {
+  // A ball and scattered voxels in a 64^3 grid; every 8x8x8 block from a
+  // multiple of 4, some of them past the grid's edges, against the voxels.
+  std::mt19937_64 random(77);
+  std::vector<std::array<int64_t, 3>> voxels;
+  for (int64_t x = 0; x < 64; ++x)
+    for (int64_t y = 0; y < 64; ++y)
+      for (int64_t z = 0; z < 64; ++z) {
+        const double dx = x + 0.5 - 30.2, dy = y + 0.5 - 33.7, dz = z + 0.5 - 31.1;
+        if (dx * dx + dy * dy + dz * dz <= 14 * 14 || random() % 97 == 0) voxels.push_back({x, y, z});
+      }
+  std::vector<uint64_t> keys;
+  std::vector<uint8_t> set(64 * 64 * 64, 0);
+  for (const auto& v : voxels) {
+    keys.push_back(mortonEncode({uint32_t(v[0]), uint32_t(v[1]), uint32_t(v[2])}));
+    set[size_t((v[0] * 64 + v[1]) * 64 + v[2])] = 1;
+  }
+  std::sort(keys.begin(), keys.end());
+  const Svo svo = buildSvo(voxelSetFromKeys(6, keys));
+  const Dag dag = reduceToDag(svo);
+  const EveryTracer every(svo, dag, 6);
+  const std::vector<std::unique_ptr<Tracer>>& tracers = every.tracers;
+  auto isSet = [&](int64_t x, int64_t y, int64_t z) {
+    return x >= 0 && y >= 0 && z >= 0 && x < 64 && y < 64 && z < 64 && set[size_t((x * 64 + y) * 64 + z)];
+  };
+  uint64_t setBits = 0;
+  for (int64_t cx = -8; cx <= 64; cx += 4)
+    for (int64_t cy = -8; cy <= 64; cy += 4)
+      for (int64_t cz = -8; cz <= 64; cz += 4) {
+        std::array<uint64_t, 8> expected{};
+        for (int x = 0; x < 8; ++x)
+          for (int y = 0; y < 8; ++y)
+            for (int z = 0; z < 8; ++z)
+              if (isSet(cx + x, cy + y, cz + z)) {
+                const int group = (x >> 1 & 1) | (y >> 1 & 1) << 1 | (z >> 1 & 1) << 2;
+                const int voxel = (x & 1) | (y & 1) << 1 | (z & 1) << 2;
+                expected[size_t(x >> 2 | (y >> 2) << 1 | (z >> 2) << 2)] |= uint64_t{1} << (8 * group + voxel);
+              }
+        for (uint64_t b : expected) setBits += uint64_t(std::popcount(b));
+        for (size_t t = 0; t < tracers.size(); ++t) {
+          const auto bricks = tracers[t]->bricksAt({cx, cy, cz});
+          ASSERT_TRUE(bricks);
+          ASSERT_EQ(*bricks, expected) << "tracer " << t << " corner " << cx << "," << cy << "," << cz;
+        }
+      }
+  EXPECT_EQ(setBits, 8 * voxels.size());  // the blocks overlap by half on every axis
+  EXPECT_THROW(tracers[0]->bricksAt({2, 0, 0}), Error);
 }
 
 }  // namespace svodag
