@@ -502,6 +502,21 @@ TEST(Render, ScenesAreReadKeyByKey) {
   EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
             "scene.json: camera.up[2]: expected a number");
   EXPECT_NE(error(R"({"dag": "a.svdag",)").find("scene.json: not JSON: byte"), std::string::npos);
+  // Normals, colours and samples per pixel.
+  EXPECT_EQ(plain.effects.normals, Normals::Smooth);
+  EXPECT_TRUE(plain.effects.colours);
+  EXPECT_EQ(plain.samples, 1);
+  const Scene chosen =
+      parseScene(R"({"dag": "a.svdag", "samples": 16, "effects": {"normals": "face", "colours": false}})", "s.json", "");
+  EXPECT_EQ(chosen.effects.normals, Normals::Face);
+  EXPECT_FALSE(chosen.effects.colours);
+  EXPECT_EQ(chosen.samples, 16);
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "samples": 3})"),
+            "scene.json: samples: must be a square: 1, 4, 9, 16, 25, 36, 49 or 64");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "samples": 81})"), "scene.json: samples: must be in 1 .. 64");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"normals": "vertex"}})"),
+            "scene.json: effects.normals: expected \"smooth\" or \"face\"");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"colours": 1}})"), "scene.json: effects.colours: expected true or false");
 }
 
 TEST(Render, AFitCameraFramesOneBrickAlikeAtEveryDepth) {
@@ -564,6 +579,28 @@ TEST(Render, ExrColourIsPremultipliedByCoverage) {
   }
   EXPECT_GT(covered, 0u);
   EXPECT_GT(empty, 0u);
+  // With four samples, edge pixels are partly covered: the EXR over the
+  // background is the PNG's picture.
+  scene.samples = 4;
+  const Image sampled = render(*tracer, WorldTransform{}, scene);
+  std::filesystem::create_directories(dir);
+  writeImage(sampled, path);
+  in = OIIO::ImageInput::open(path);
+  ASSERT_TRUE(in) << OIIO::geterror();
+  ASSERT_TRUE(in->read_image(0, 0, 0, 8, OIIO::TypeDesc::FLOAT, channels.data())) << in->geterror();
+  in->close();
+  std::filesystem::remove_all(dir);
+  size_t partly = 0;
+  for (size_t p = 0; p < size_t(sampled.width) * size_t(sampled.height); ++p) {
+    const float* c = &channels[p * 8];
+    ASSERT_EQ(c[3], sampled.alpha[p]) << p;
+    partly += c[3] > 0 && c[3] < 1;
+    for (size_t k = 0; k < 3; ++k) {
+      ASSERT_NEAR(c[k] + (1 - c[3]) * kBackground[k], sampled.rgb[p * 3 + k], 1e-6) << "pixel " << p;
+      ASSERT_LE(c[k], c[3] + 1e-6f) << "pixel " << p;  // premultiplied: no brighter than its coverage
+    }
+  }
+  EXPECT_GT(partly, 0u);
 }
 
 TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
