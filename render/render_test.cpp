@@ -259,14 +259,14 @@ TEST(Render, PicturesAndStepCountsKeepTheirBits) {
   };
   // Smooth normals (the default) and four samples per pixel.
   EXPECT_EQ(hashesOf({{"fit", fit}, {"placed", placed}, {"depth", depth}, {"sampled", sampled}}, Normals::Smooth),
-            "fit in-place 803c08d577720b9a\n"
-            "fit tracing 64b547aeb198757c\n"
+            "fit in-place 629609f56b3e00b5\n"
+            "fit tracing c3c90611d4bc4a28\n"
             "placed in-place 202f8c1e26719b15\n"  // a cone's cubes keep their face normals
             "placed tracing 95ba16070302dfd6\n"
-            "depth in-place f91a1344bfcf7562\n"  // the same grey, other normals in the image
-            "depth tracing 71e94037cb4cdf04\n"
-            "sampled in-place 0babe302105ac9f0\n"
-            "sampled tracing a842d9c1b08911b0\n");
+            "depth in-place 659c78bae5c55898\n"  // the same grey, other normals in the image
+            "depth tracing 86007fd17ce11bb2\n"
+            "sampled in-place cd85f040f1841363\n"
+            "sampled tracing a238aaae62d7cdaa\n");
   // Face normals at one sample give the pictures from before both.
   EXPECT_EQ(hashesOf(scenes, Normals::Face),
             "fit in-place bdf3714196668c39\n"
@@ -662,7 +662,7 @@ TEST(Render, SmoothNormalsAreTheAxisOnFlatFacesAndNearABallsOwn) {
           v[a] = side < 0 ? box.lo[a] : box.hi[a] - 1, v[t1] = u, v[t2] = w;
           Vec3 axis{0, 0, 0};
           axis[a] = side;
-          const auto n = occupancyNormal(*boxTracer, v);
+          const auto n = occupancyNormal(*boxTracer, v, axis);
           ASSERT_TRUE(n);
           ASSERT_EQ(*n, axis) << "axis " << a << " side " << side << " at " << u << "," << w;
           ++faces;
@@ -671,7 +671,11 @@ TEST(Render, SmoothNormalsAreTheAxisOnFlatFacesAndNearABallsOwn) {
   EXPECT_GT(faces, 2000);
   // A lone voxel has no gradient: the face normal stands in.
   const Dag lone = dagOf(6, {{{20, 20, 20}, {21, 21, 21}}});
-  EXPECT_FALSE(occupancyNormal(*makeDagTracer(lone.view()), {20, 20, 20}));
+  EXPECT_FALSE(occupancyNormal(*makeDagTracer(lone.view()), {20, 20, 20}, {0, 1, 0}));
+  // A wall one voxel thin: the normal is its axis, on the side asked for.
+  const Dag wall = dagOf(6, {{{8, 8, 30}, {56, 56, 31}}});
+  EXPECT_EQ(occupancyNormal(*makeDagTracer(wall.view()), {30, 30, 30}, {0.1, 0, -1}), (Vec3{0, 0, -1}));
+  EXPECT_EQ(occupancyNormal(*makeDagTracer(wall.view()), {30, 30, 30}, {0, 0, 1}), (Vec3{0, 0, 1}));
 
   // A ball of radius 25 off the grid's centres: every voxel on its surface
   // (with an empty face neighbour) against the normal of the sphere at the
@@ -690,12 +694,24 @@ TEST(Render, SmoothNormalsAreTheAxisOnFlatFacesAndNearABallsOwn) {
         if (!inside(x, y, z) || (inside(x + 1, y, z) && inside(x - 1, y, z) && inside(x, y + 1, z) &&
                                  inside(x, y - 1, z) && inside(x, y, z + 1) && inside(x, y, z - 1)))
           continue;
-        const auto n = occupancyNormal(*tracer, {x, y, z});
-        ASSERT_TRUE(n);
+        // The face a ray would enter through: towards an empty neighbour.
+        Vec3 outward{0, 0, 0};
+        for (size_t a = 0; a < 3 && outward == Vec3{0, 0, 0}; ++a)
+          for (const int side : {-1, 1}) {
+            std::array<int64_t, 3> u = {x, y, z};
+            u[a] += side;
+            if (!inside(u[0], u[1], u[2])) {
+              outward[a] = side;
+              break;
+            }
+          }
+        const auto n = occupancyNormal(*tracer, {x, y, z}, outward);
+        ASSERT_TRUE(n) << x << "," << y << "," << z;
         const double off = degreesBetween(*n, sub(Vec3{x + 0.5, y + 0.5, z + 0.5}, centre));
         worst = std::max(worst, off), sum += off, ++surface;
       }
   EXPECT_GT(surface, 5000);
+  std::printf("ball: worst %.2f, mean %.2f degrees over %d voxels\n", worst, sum / surface, surface);
   EXPECT_LT(worst, 13.0);             // the bound stated in docs/rendering.md
   EXPECT_LT(sum / surface, 3.5);      // degrees, on average
 }

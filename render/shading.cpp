@@ -23,68 +23,112 @@ double uniform(uint64_t x) {
 constexpr double kFaceOffset = 1e-4;
 
 // A smooth normal further than this from the face's (cosine) is not the
-// surface's: a wall one voxel thin has no gradient across it, and a lone
-// voxel none at all. The face normal stands in.
+// surface's: the face normal stands in.
 constexpr double kLeastAgreementWithFace = 0.2;
+// The voxels around must lie near a plane: their spread across it at most
+// this share of the next least (a half-space gives 0.3, a thin shell about
+// 0; an edge or a rod, near 1, keeps its face normals).
+constexpr double kMostSpreadAcross = 0.6;
 
 constexpr int kReach = 2;  // the neighbourhood is 2 * kReach + 1 voxels wide
 constexpr int kSide = 2 * kReach + 1;
 
-// The Gaussian weight of offset (i, j, k), by |i|, |j|, |k|.
-const std::array<double, (kReach + 1) * (kReach + 1) * (kReach + 1)>& gradientWeights() {
+// Integer Gaussian weights (sigma 1.5 voxels) by |i|, |j|, |k|, so that the
+// sums are exact and a flat face's are symmetric to the bit.
+const std::array<int64_t, (kReach + 1) * (kReach + 1) * (kReach + 1)>& planeWeights() {
   static const auto table = [] {
-    std::array<double, (kReach + 1) * (kReach + 1) * (kReach + 1)> w{};
-    constexpr double kSigma = 1.5;  // voxels; the least error on a voxelized sphere (render_test.cpp)
+    std::array<int64_t, (kReach + 1) * (kReach + 1) * (kReach + 1)> w{};
+    constexpr double kSigma = 1.5;
     for (int i = 0; i <= kReach; ++i)
       for (int j = 0; j <= kReach; ++j)
         for (int k = 0; k <= kReach; ++k)
           w[size_t((i * (kReach + 1) + j) * (kReach + 1) + k)] =
-              std::exp(-(i * i + j * j + k * k) / (2 * kSigma * kSigma));
+              std::lround(64 * std::exp(-(i * i + j * j + k * k) / (2 * kSigma * kSigma)));
     return w;
   }();
   return table;
 }
 
+// The eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3
+// matrix, by cyclic Jacobi rotations: a diagonal matrix is returned as it is,
+// its axes exact.
+void symmetricEigen(std::array<std::array<double, 3>, 3> m, std::array<double, 3>& values,
+                    std::array<Vec3, 3>& vectors) {
+  std::array<std::array<double, 3>, 3> v = {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+  for (int sweep = 0; sweep < 16; ++sweep) {
+    const double off = std::abs(m[0][1]) + std::abs(m[0][2]) + std::abs(m[1][2]);
+    if (off == 0) break;
+    for (const auto [p, q] : {std::pair{0, 1}, std::pair{0, 2}, std::pair{1, 2}}) {
+      if (m[p][q] == 0) continue;
+      const double theta = (m[q][q] - m[p][p]) / (2 * m[p][q]);
+      const double t = (theta >= 0 ? 1 : -1) / (std::abs(theta) + std::sqrt(theta * theta + 1));
+      const double c = 1 / std::sqrt(t * t + 1), s = t * c;
+      for (int k = 0; k < 3; ++k) {  // m = J^T m J, v = v J
+        const double mkp = m[k][p], mkq = m[k][q];
+        m[k][p] = c * mkp - s * mkq, m[k][q] = s * mkp + c * mkq;
+      }
+      for (int k = 0; k < 3; ++k) {
+        const double mpk = m[p][k], mqk = m[q][k];
+        m[p][k] = c * mpk - s * mqk, m[q][k] = s * mpk + c * mqk;
+      }
+      m[p][q] = m[q][p] = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double vkp = v[k][p], vkq = v[k][q];
+        v[k][p] = c * vkp - s * vkq, v[k][q] = s * vkp + c * vkq;
+      }
+    }
+  }
+  std::array<int, 3> order = {0, 1, 2};
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return m[a][a] < m[b][b]; });
+  for (size_t i = 0; i < 3; ++i) {
+    const int c = order[i];
+    values[i] = m[c][c];
+    vectors[i] = {v[0][c], v[1][c], v[2][c]};
+  }
+}
+
 }  // namespace
 
-std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v) {
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
+                                    const Vec3& outward) {
   // The 8x8x8 voxels from a multiple of 4 that hold the neighbourhood.
   std::array<int64_t, 3> corner;
   for (size_t a = 0; a < 3; ++a) corner[a] = (v[a] - kReach) >> 2 << 2;
   const std::optional<std::array<uint64_t, 8>> bricks = tracer.bricksAt(corner);
   if (!bricks) return std::nullopt;
-  std::array<int, kSide * kSide * kSide> set;  // [i][j][k], offsets i - kReach ...
-  for (int i = 0; i < kSide; ++i)
-    for (int j = 0; j < kSide; ++j)
-      for (int k = 0; k < kSide; ++k) {
-        const int64_t x = v[0] - kReach + i - corner[0], y = v[1] - kReach + j - corner[1],
-                      z = v[2] - kReach + k - corner[2];
+  // The weighted moments of the set voxels' offsets, exact in integers.
+  const auto& w = planeWeights();
+  int64_t s0 = 0;
+  std::array<int64_t, 3> s1{};
+  std::array<std::array<int64_t, 3>, 3> s2{};
+  for (int i = -kReach; i <= kReach; ++i)
+    for (int j = -kReach; j <= kReach; ++j)
+      for (int k = -kReach; k <= kReach; ++k) {
+        const int64_t x = v[0] + i - corner[0], y = v[1] + j - corner[1], z = v[2] + k - corner[2];
         const uint64_t brick = (*bricks)[size_t(x >> 2 | (y >> 2) << 1 | (z >> 2) << 2)];
         const int group = int((x >> 1 & 1) | (y >> 1 & 1) << 1 | (z >> 1 & 1) << 2);
         const int voxel = int((x & 1) | (y & 1) << 1 | (z & 1) << 2);
-        set[size_t((i * kSide + j) * kSide + k)] = int(brick >> (8 * group + voxel) & 1);
-      }
-  const auto& w = gradientWeights();
-  Vec3 n{0, 0, 0};
-  for (size_t a = 0; a < 3; ++a)
-    for (int i = -kReach; i <= kReach; ++i)
-      for (int j = -kReach; j <= kReach; ++j)
-        for (int k = -kReach; k <= kReach; ++k) {
-          std::array<int, 3> o = {i, j, k};
-          if (o[a] <= 0) continue;
-          auto at = [&](const std::array<int, 3>& p) {
-            return set[size_t(((p[0] + kReach) * kSide + p[1] + kReach) * kSide + p[2] + kReach)];
-          };
-          const int ahead = at(o);
-          o[a] = -o[a];
-          const int behind = at(o);
-          if (ahead != behind)
-            n[a] += double(behind - ahead) * -o[a] *
-                    w[size_t((std::abs(i) * (kReach + 1) + std::abs(j)) * (kReach + 1) + std::abs(k))];
+        if (!(brick >> (8 * group + voxel) & 1)) continue;
+        const int64_t weight =
+            w[size_t((std::abs(i) * (kReach + 1) + std::abs(j)) * (kReach + 1) + std::abs(k))];
+        const std::array<int64_t, 3> o = {i, j, k};
+        s0 += weight;
+        for (size_t a = 0; a < 3; ++a) {
+          s1[a] += weight * o[a];
+          for (size_t b = 0; b < 3; ++b) s2[a][b] += weight * o[a] * o[b];
         }
-  const double l = length(n);
-  if (!(l > 0)) return std::nullopt;
-  return Vec3{n[0] / l, n[1] / l, n[2] / l};  // divided, not scaled: an axis stays exactly 1
+      }
+  // Their covariance (times s0^2, exact), and the direction it is least in.
+  std::array<std::array<double, 3>, 3> covariance;
+  for (size_t a = 0; a < 3; ++a)
+    for (size_t b = 0; b < 3; ++b) covariance[a][b] = double(s0 * s2[a][b] - s1[a] * s1[b]);
+  std::array<double, 3> spread;
+  std::array<Vec3, 3> axes;
+  symmetricEigen(covariance, spread, axes);
+  if (!(spread[1] > 0) || spread[0] > kMostSpreadAcross * spread[1]) return std::nullopt;
+  Vec3 n = axes[0];
+  if (dot(n, outward) < 0) n = scale(n, -1);
+  return n;
 }
 
 Shader::Shader(const Tracer& tracer, const WorldTransform& transform, const Scene& scene,
@@ -126,7 +170,7 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
     // A smooth normal for a voxel entered through a face (not for a cone's
     // cube, nor from inside).
     if (fx_.normals == Normals::Smooth && h.normalSign != 0 && h.cubeSize == 1)
-      if (const std::optional<Vec3> smooth = occupancyNormal(tracer_, h.voxel))
+      if (const std::optional<Vec3> smooth = occupancyNormal(tracer_, h.voxel, n))
         if (dot(*smooth, n) > kLeastAgreementWithFace) n = *smooth;
     work.normal[i] = n;
     if (fx_.shadowSun && dot(n, light_) > 0)

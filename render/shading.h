@@ -1,8 +1,8 @@
 #pragma once
 // The colour of each pixel from its primary hit, tracing the shadow and AO
 // rays the scene calls for, into the image: shaded with a smooth normal
-// (Normals::Smooth: the occupancy gradient of the 5x5x5 voxels around the
-// hit voxel, read from the tracer's bricks) or the face normal, and the
+// (Normals::Smooth: a plane fit to the 5x5x5 voxels around the hit voxel,
+// read from the tracer's bricks) or the face normal, and the
 // voxel's colour where the tracer has one. A beam's shadow rays are traced
 // as one batch (they leave points near each other, in one direction: the
 // tracer walks them in vector lanes), and so are each pixel's AO rays (they
@@ -23,12 +23,16 @@
 
 namespace svodag {
 
-// The outward normal at voxel `v` from the set voxels of the 5x5x5 around
-// it (Tracer::bricksAt): minus the occupancy gradient, Gaussian-weighted
-// (sigma 1.5 voxels), each axis summed over pairs mirrored in that axis
-// alone, so a flat axis-aligned face gives its axis exactly. Nothing where
-// the tracer has no bricks or the gradient is zero.
-std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v);
+// The normal at voxel `v` from the set voxels of the 5x5x5 around it
+// (Tracer::bricksAt): the direction their Gaussian-weighted (sigma 1.5
+// voxels) positions spread least in, a plane fit that holds for solids and
+// for shells one voxel thin alike, on the side of `outward` (the face the
+// ray entered through). The moments are sums of integers, so a flat
+// axis-aligned face gives its axis exactly. Nothing where the tracer has no
+// bricks or the voxels around lie near no plane (a lone voxel, a rod, an
+// edge).
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
+                                    const Vec3& outward);
 
 class Shader final : public PixelSink {
  public:
