@@ -259,14 +259,14 @@ TEST(Render, PicturesAndStepCountsKeepTheirBits) {
   };
   // Smooth normals (the default) and four samples per pixel.
   EXPECT_EQ(hashesOf({{"fit", fit}, {"placed", placed}, {"depth", depth}, {"sampled", sampled}}, Normals::Smooth),
-            "fit in-place 629609f56b3e00b5\n"
-            "fit tracing c3c90611d4bc4a28\n"
+            "fit in-place df93469b82c3ed32\n"
+            "fit tracing 3b7509f388d52157\n"
             "placed in-place 202f8c1e26719b15\n"  // a cone's cubes keep their face normals
             "placed tracing 95ba16070302dfd6\n"
-            "depth in-place 659c78bae5c55898\n"  // the same grey, other normals in the image
-            "depth tracing 86007fd17ce11bb2\n"
-            "sampled in-place cd85f040f1841363\n"
-            "sampled tracing a238aaae62d7cdaa\n");
+            "depth in-place 89f3b28309d02208\n"  // the same grey, other normals in the image
+            "depth tracing 4fcb1f597754e262\n"
+            "sampled in-place 81db206d106257be\n"
+            "sampled tracing 02cb8623aa9219cb\n");
   // Face normals at one sample give the pictures from before both.
   EXPECT_EQ(hashesOf(scenes, Normals::Face),
             "fit in-place bdf3714196668c39\n"
@@ -711,7 +711,6 @@ TEST(Render, SmoothNormalsAreTheAxisOnFlatFacesAndNearABallsOwn) {
         worst = std::max(worst, off), sum += off, ++surface;
       }
   EXPECT_GT(surface, 5000);
-  std::printf("ball: worst %.2f, mean %.2f degrees over %d voxels\n", worst, sum / surface, surface);
   EXPECT_LT(worst, 13.0);             // the bound stated in docs/rendering.md
   EXPECT_LT(sum / surface, 3.5);      // degrees, on average
 }
@@ -729,18 +728,25 @@ TEST(Render, TheNormalChannelFollowsTheNormalsKey) {
     scene.effects.normals = normals;
     const Image image = render(*tracer, identity, scene);
     int hits = 0, axes = 0;
-    double sum = 0;
+    double sum = 0, worst = 0;
+    int far = 0;
     for (int y = 0; y < scene.height; ++y)
       for (int x = 0; x < scene.width; ++x) {
         const size_t p = pixelOf(image, x, y);
         if (image.alpha[p] == 0) continue;
         const Vec3 n = {image.normal[p * 3], image.normal[p * 3 + 1], image.normal[p * 3 + 2]};
         const Vec3 at = add(camera.eye, scale(camera.direction(x, y), image.depth[p]));
-        sum += degreesBetween(n, sub(at, centre)), ++hits;
+        const double off = degreesBetween(n, sub(at, centre));
+        sum += off, worst = std::max(worst, off), ++hits;
+        far += off > 20;
         axes += std::abs(n[0]) + std::abs(n[1]) + std::abs(n[2]) == 1;
       }
     ASSERT_GT(hits, 2000);
     if (normals == Normals::Smooth) {
+      // Pixels do not fall back to a face normal where a step of the
+      // staircase is entered from the side; a voxel past the silhouette,
+      // hit from behind the sphere's horizon, may be turned either way.
+      EXPECT_LE(far, hits / 1000);
       EXPECT_LT(sum / hits, 7.0);   // the hit point's normal, not the voxel centre's
       EXPECT_LT(axes, hits / 10);   // where the ball is flat around its poles
     } else {

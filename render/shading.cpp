@@ -22,9 +22,6 @@ double uniform(uint64_t x) {
 // voxel they start from.
 constexpr double kFaceOffset = 1e-4;
 
-// A smooth normal further than this from the face's (cosine) is not the
-// surface's: the face normal stands in.
-constexpr double kLeastAgreementWithFace = 0.2;
 // The voxels around must lie near a plane: their spread across it at most
 // this share of the next least (a half-space gives 0.3, a thin shell about
 // 0; an edge or a rod, near 1, keeps its face normals).
@@ -90,7 +87,7 @@ void symmetricEigen(std::array<std::array<double, 3>, 3> m, std::array<double, 3
 }  // namespace
 
 std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
-                                    const Vec3& outward) {
+                                    const Vec3& towards) {
   // The 8x8x8 voxels from a multiple of 4 that hold the neighbourhood.
   std::array<int64_t, 3> corner;
   for (size_t a = 0; a < 3; ++a) corner[a] = (v[a] - kReach) >> 2 << 2;
@@ -127,7 +124,7 @@ std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64
   symmetricEigen(covariance, spread, axes);
   if (!(spread[1] > 0) || spread[0] > kMostSpreadAcross * spread[1]) return std::nullopt;
   Vec3 n = axes[0];
-  if (dot(n, outward) < 0) n = scale(n, -1);
+  if (dot(n, towards) < 0) n = scale(n, -1);
   return n;
 }
 
@@ -168,10 +165,13 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
     work.face[i] = n;
     work.from[i] = add(at, scale(n, kFaceOffset));
     // A smooth normal for a voxel entered through a face (not for a cone's
-    // cube, nor from inside).
+    // cube, nor from inside), on the side of the face and the eye together:
+    // the face alone can be across the surface (a step of a staircase
+    // entered from the side), the eye alone too (at the silhouette).
     if (fx_.normals == Normals::Smooth && h.normalSign != 0 && h.cubeSize == 1)
-      if (const std::optional<Vec3> smooth = occupancyNormal(tracer_, h.voxel, n))
-        if (dot(*smooth, n) > kLeastAgreementWithFace) n = *smooth;
+      if (const std::optional<Vec3> smooth =
+              occupancyNormal(tracer_, h.voxel, sub(n, directions[i])))
+        n = *smooth;
     work.normal[i] = n;
     if (fx_.shadowSun && dot(n, light_) > 0)
       work.shadowFrom.push_back(work.from[i]), work.shadowPixel.push_back(i);

@@ -26,13 +26,13 @@ namespace svodag {
 // The normal at voxel `v` from the set voxels of the 5x5x5 around it
 // (Tracer::bricksAt): the direction their Gaussian-weighted (sigma 1.5
 // voxels) positions spread least in, a plane fit that holds for solids and
-// for shells one voxel thin alike, on the side of `outward` (the face the
-// ray entered through). The moments are sums of integers, so a flat
+// for shells one voxel thin alike, on the side of `towards` (the renderer
+// gives the face normal plus the direction back to the eye). The moments are sums of integers, so a flat
 // axis-aligned face gives its axis exactly. Nothing where the tracer has no
 // bricks or the voxels around lie near no plane (a lone voxel, a rod, an
 // edge).
 std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
-                                    const Vec3& outward);
+                                    const Vec3& towards);
 
 class Shader final : public PixelSink {
  public:
