@@ -7,12 +7,19 @@ target_link_libraries(svodag_exact PRIVATE CGAL::CGAL)
 
 add_library(svodag_pipeline
   brick_map.cpp
+  budget.cpp
   build.cpp
+  build_checks.cpp
+  cluster.cpp
   merge.cpp
+  metadata.cpp
   partition.cpp
   progress.cpp
   reduce.cpp
+  resume.cpp
+  stages.cpp
   tile.cpp
+  vdb_import.cpp
   voxelize.cpp
   workdir.cpp
 )

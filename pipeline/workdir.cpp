@@ -22,32 +22,40 @@ namespace svodag {
 
 namespace fs = std::filesystem;
 
-WorkDir::WorkDir(std::string root, Lock mode) : root_(std::move(root)) {
-  for (const char* sub : {"", "/bins", "/tiles", "/levels"}) {
+FileLock::FileLock(const std::string& path, Mode mode, const std::string& busy) {
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throwIoError(path, "cannot create", errno);
+  if (::flock(fd_, (mode == Mode::Shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
+    ::close(fd_);
+    fd_ = -1;
+    throw Error(ErrorKind::Usage, busy);
+  }
+}
+
+FileLock::~FileLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the lock
+}
+
+std::string WorkDir::created(std::string root) {
+  for (const std::string& folder : WorkLayout(root).folders()) {
     std::error_code error;
-    fs::create_directories(root_ + sub, error);
-    if (error) throw Error(ErrorKind::Io, root_ + sub + ": cannot create the work directory: " + error.message());
+    fs::create_directories(folder, error);
+    if (error) throw Error(ErrorKind::Io, folder + ": cannot create the work directory: " + error.message());
   }
-  const std::string lock = root_ + "/lock";
-  lockFd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (lockFd_ < 0) throwIoError(lock, "cannot create", errno);
-  if (::flock(lockFd_, (mode == Lock::Shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
-    ::close(lockFd_);
-    lockFd_ = -1;
-    throw Error(ErrorKind::Usage, root_ + (mode == Lock::Shared ? ": a build, plan or merge is using this work directory"
-                                                              : ": another build is using this work directory"));
-  }
+  return root;
 }
 
-WorkDir::~WorkDir() {
-  if (lockFd_ >= 0) ::close(lockFd_);  // releases the lock
-}
+WorkDir::WorkDir(std::string root, Lock mode)
+    : WorkLayout(created(std::move(root))),
+      lock_(lock(), mode == Lock::Shared ? FileLock::Mode::Shared : FileLock::Mode::Exclusive,
+            this->root() + (mode == Lock::Shared ? ": a build, plan or merge is using this work directory"
+                                                 : ": another build is using this work directory")) {}
 
-std::string WorkDir::shardJournal(int shard, int shards) const {
+std::string WorkLayout::shardJournal(int shard, int shards) const {
   return root_ + "/journal.shard-" + std::to_string(shard) + "-of-" + std::to_string(shards);
 }
 
-std::vector<std::string> WorkDir::shardJournals() const {
+std::vector<std::string> WorkLayout::shardJournals() const {
   std::vector<std::string> out;
   std::error_code error;
   for (const auto& entry : fs::directory_iterator(root_, error)) {
@@ -65,12 +73,12 @@ std::vector<std::string> WorkDir::shardJournals() const {
   return out;
 }
 
-std::string WorkDir::tile(uint64_t index) const { return root_ + "/tiles/" + hex64(index) + ".svdag"; }
+std::string WorkLayout::tile(uint64_t index) const { return tilesFolder() + "/" + hex64(index) + ".svdag"; }
 
-std::string WorkDir::level(int globalLevel) const {
+std::string WorkLayout::level(int globalLevel) const {
   char name[32];
-  std::snprintf(name, sizeof name, "/levels/level-%02d.bin", globalLevel);
-  return root_ + name;
+  std::snprintf(name, sizeof name, "/level-%02d.bin", globalLevel);
+  return levelsFolder() + name;
 }
 
 std::string WorkDir::foreignEntry() const {
@@ -88,7 +96,7 @@ std::string WorkDir::foreignEntry() const {
   };
   for (const std::string folder : {"", "bins", "tiles", "levels"}) {
     std::error_code error;
-    const fs::path dir = folder.empty() ? fs::path(root_) : fs::path(root_) / folder;
+    const fs::path dir = folder.empty() ? fs::path(root()) : fs::path(root()) / folder;
     for (const auto& entry : fs::directory_iterator(dir, error)) {
       const std::string name = entry.path().filename().string();
       if (!own(folder, name)) return (folder.empty() ? name : folder + "/" + name);
@@ -102,20 +110,20 @@ void WorkDir::removeArtifacts() const {
     std::error_code error;
     fs::remove(journal, error);  // they name tiles that go now
   }
-  for (const char* sub : {"/bins", "/tiles", "/levels"}) {
+  for (const std::string& folder : {binsFolder(), tilesFolder(), levelsFolder()}) {
     std::error_code error;
-    fs::remove_all(root_ + sub, error);
-    if (error) throw Error(ErrorKind::Io, root_ + sub + ": cannot remove: " + error.message());
-    fs::create_directories(root_ + sub, error);
+    fs::remove_all(folder, error);
+    if (error) throw Error(ErrorKind::Io, folder + ": cannot remove: " + error.message());
+    fs::create_directories(folder, error);
   }
 }
 
 void WorkDir::clearLevels() const {
   std::error_code error;
-  fs::remove_all(root_ + "/levels", error);
-  if (error) throw Error(ErrorKind::Io, root_ + "/levels: cannot remove: " + error.message());
-  fs::create_directories(root_ + "/levels", error);
-  if (error) throw Error(ErrorKind::Io, root_ + "/levels: cannot create: " + error.message());
+  fs::remove_all(levelsFolder(), error);
+  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot remove: " + error.message());
+  fs::create_directories(levelsFolder(), error);
+  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot create: " + error.message());
 }
 
 std::string exactDouble(double value) {

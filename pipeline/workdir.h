@@ -13,7 +13,49 @@
 
 namespace svodag {
 
-class WorkDir {
+// An advisory lock on a file (flock), held for the object's life: a second
+// holder that would conflict is refused at once with `busy` (Error Usage).
+class FileLock {
+ public:
+  enum class Mode { Exclusive, Shared };
+  FileLock(const std::string& path, Mode mode, const std::string& busy);
+  ~FileLock();
+  FileLock(const FileLock&) = delete;
+  FileLock& operator=(const FileLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+// Where each file of a work directory lives; the one owner of those names.
+// It touches nothing: a step may ask for a path before it takes the lock.
+class WorkLayout {
+ public:
+  explicit WorkLayout(std::string root) : root_(std::move(root)) {}
+
+  const std::string& root() const { return root_; }
+  std::string manifest() const { return root_ + "/manifest.json"; }
+  std::string journal() const { return root_ + "/journal"; }
+  std::string plan() const { return root_ + "/plan.json"; }  // svodag plan's list of tile jobs
+  std::string lock() const { return root_ + "/lock"; }
+  // The journal of one tile shard: shards append to their own files.
+  std::string shardJournal(int shard, int shards) const;
+  std::string shardLock(int shard, int shards) const { return shardJournal(shard, shards) + ".lock"; }
+  std::vector<std::string> shardJournals() const;  // every shard journal there is
+  std::string binsFolder() const { return root_ + "/bins"; }
+  std::string tilesFolder() const { return root_ + "/tiles"; }
+  std::string levelsFolder() const { return root_ + "/levels"; }
+  std::vector<std::string> folders() const { return {root_, binsFolder(), tilesFolder(), levelsFolder()}; }  // the root first
+  std::string bins() const { return binsFolder() + "/triangles.bin"; }
+  std::string tile(uint64_t index) const;
+  std::string level(int globalLevel) const;
+  std::string scratch(const std::string& name) const { return levelsFolder() + "/" + name + ".scratch"; }
+
+ private:
+  std::string root_;
+};
+
+class WorkDir : public WorkLayout {
  public:
   // Creates the directory and its folders, and locks it: a second build in
   // the same directory at the same time is refused (Error Usage). Tile
@@ -21,19 +63,6 @@ class WorkDir {
   // or a merge holds it alone.
   enum class Lock { Exclusive, Shared };
   explicit WorkDir(std::string root, Lock lock = Lock::Exclusive);
-  ~WorkDir();
-  WorkDir(const WorkDir&) = delete;
-  WorkDir& operator=(const WorkDir&) = delete;
-
-  const std::string& root() const { return root_; }
-  std::string manifest() const { return root_ + "/manifest.json"; }
-  std::string journal() const { return root_ + "/journal"; }
-  // The journal of one tile shard: shards append to their own files.
-  std::string shardJournal(int shard, int shards) const;
-  std::vector<std::string> shardJournals() const;  // every shard journal there is
-  std::string bins() const { return root_ + "/bins/triangles.bin"; }
-  std::string tile(uint64_t index) const;
-  std::string level(int globalLevel) const;
 
   // The first entry svodag would not have made here ("" when none): a
   // directory without a manifest is cleared only when it holds nothing else,
@@ -46,8 +75,8 @@ class WorkDir {
   void clearLevels() const;
 
  private:
-  std::string root_;
-  int lockFd_ = -1;
+  static std::string created(std::string root);  // the root, once its folders exist
+  FileLock lock_;
 };
 
 // Append-only record of finished steps, one line each: space-separated

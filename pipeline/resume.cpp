@@ -1,0 +1,190 @@
+#include "pipeline/resume.h"
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "formats/file_io.h"
+#include "pipeline/build.h"
+#include "pipeline/json_text.h"
+#include "pipeline/workdir.h"
+
+namespace svodag {
+
+std::string manifestJson(const std::vector<InputFile>& inputs,
+                         const std::vector<uint64_t>& checksums, const BuildOptions& o,
+                         int tileDepth) {
+  nlohmann::json files = nlohmann::json::array();
+  for (size_t i = 0; i < inputs.size(); ++i)
+    files.push_back(
+        {{"path", std::filesystem::absolute(inputs[i].path()).lexically_normal().string()},
+         {"bytes", inputs[i].bytes()},
+         {"mtime_ns", inputs[i].mtimeNs()},
+         {"xxh3", hex64(checksums[i])}});
+  return jsonText(nlohmann::json{{"svodag_work", 1},
+                                 {"inputs", files},
+                                 {"parameters",
+                                  {{"depth", o.depth},
+                                   {"voxel_size", o.voxelSize},
+                                   {"mode", o.mode},
+                                   {"fill", o.fill},
+                                   {"skip_bad", o.skipBad},
+                                   {"strict", o.strict},
+                                   {"tile_depth", tileDepth}}}},
+                  2);
+}
+
+bool sameBuildButTileDepth(const std::string& before, const std::string& now, int& oldTileDepth) {
+  auto old = nlohmann::json::parse(before, nullptr, false);
+  auto current = nlohmann::json::parse(now, nullptr, false);
+  if (old.is_discarded() || !old.contains("parameters") || !old["parameters"].is_object())
+    return false;
+  const auto& oldTile = old["parameters"]["tile_depth"];
+  oldTileDepth = oldTile.is_number_integer() ? oldTile.get<int>() : 0;
+  old["parameters"].erase("tile_depth");
+  current["parameters"].erase("tile_depth");
+  return old == current;
+}
+
+BuildOptions optionsOfManifest(const std::string& manifest, const std::string& path) {
+  const auto m = nlohmann::json::parse(manifest, nullptr, false);
+  if (m.is_discarded() || !m.contains("inputs") || !m.contains("parameters"))
+    throw Error(ErrorKind::Format, path + ": not a manifest of svodag");
+  BuildOptions o;
+  try {
+    for (const auto& f : m["inputs"]) o.inputs.push_back(f.at("path").get<std::string>());
+    const auto& q = m["parameters"];
+    o.depth = q.at("depth").get<int>();
+    o.voxelSize = q.at("voxel_size").get<double>();
+    o.mode = q.at("mode").get<std::string>();
+    o.fill = q.at("fill").get<std::string>();
+    o.skipBad = q.at("skip_bad").get<bool>();
+    o.strict = q.at("strict").get<bool>();
+    o.tileDepth = q.at("tile_depth").get<int>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(ErrorKind::Format, path + ": " + e.what());
+  }
+  return o;
+}
+
+void adoptManifest(const WorkDir& work, Journal& journal, const std::string& before,
+                   const std::string& manifest, bool force) {
+  if (const std::string differences = before.empty() ? "" : manifestDifferences(before, manifest);
+      !differences.empty()) {
+    if (!force)
+      throw Error(ErrorKind::Usage,
+                  work.root() + ": this work directory holds another build; what differs:\n" +
+                      differences + "give --force to start over, or another --work directory");
+    journal.clear();
+    work.removeArtifacts();
+  }
+  if (before != manifest) writeText(work.manifest(), manifest);
+}
+
+std::string readText(const std::string& path) {
+  std::error_code error;
+  if (!std::filesystem::exists(path, error) && !error) return "";
+  std::ifstream in(path, std::ios::binary);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (error || in.bad() || !in.is_open())
+    throw Error(ErrorKind::Io, path + ": cannot read" + (error ? ": " + error.message() : ""));
+  return text;
+}
+
+void writeText(const std::string& path, const std::string& text) {
+  AtomicFileWriter out(path);
+  out.write(text.data(), text.size());
+  out.commit();
+}
+
+uint64_t journalCount(const std::string& text, const std::string& journal) {
+  if (text.empty() || text.size() > 19 || text.find_first_not_of("0123456789") != std::string::npos)
+    throw Error(ErrorKind::Format, journal + ": expected a count, found '" + text +
+                                       "' (remove the work directory or give --force)");
+  return std::stoull(text);
+}
+
+const std::vector<std::string>* lastEntry(const Journal& journal, const std::string& step) {
+  const auto& entries = journal.entries();
+  for (auto it = entries.rbegin(); it != entries.rend(); ++it)
+    if (!it->empty() && (*it)[0] == step) return &*it;
+  return nullptr;
+}
+
+// "scan TRIANGLES SKIPPED MINX MINY MINZ MAXX MAXY MAXZ [BAD-INPUT ...]"
+std::vector<std::string> ScanRecord::fields() const {
+  std::vector<std::string> e = {"scan", std::to_string(triangles), std::to_string(skipped)};
+  for (int a = 0; a < 3; ++a) e.push_back(exactDouble(bounds.min[a]));
+  for (int a = 0; a < 3; ++a) e.push_back(exactDouble(bounds.max[a]));
+  for (uint64_t b : badInputs) e.push_back(std::to_string(b));
+  return e;
+}
+
+std::optional<ScanRecord> ScanRecord::last(const Journal& journal, const std::string& where) {
+  constexpr size_t kTriangles = 1, kSkipped = 2, kMin = 3, kMax = 6, kBadInputs = 9;
+  const auto* e = lastEntry(journal, "scan");
+  if (!e || e->size() < kBadInputs) return std::nullopt;
+  ScanRecord r;
+  r.triangles = journalCount((*e)[kTriangles], where);
+  r.skipped = journalCount((*e)[kSkipped], where);
+  for (int a = 0; a < 3; ++a) {
+    r.bounds.min[a] = parseExactDouble((*e)[kMin + a], where);
+    r.bounds.max[a] = parseExactDouble((*e)[kMax + a], where);
+  }
+  for (size_t i = kBadInputs; i < e->size(); ++i)
+    r.badInputs.push_back(journalCount((*e)[i], where));
+  return r;
+}
+
+// "partition RECORDS BINS BIN-BYTES INDEX-CHECKSUM"
+std::vector<std::string> PartitionRecord::fields() const {
+  return {"partition", std::to_string(records), std::to_string(bins), std::to_string(binBytes),
+          hex64(indexChecksum)};
+}
+
+std::optional<PartitionRecord> PartitionRecord::last(const Journal& journal,
+                                                     const std::string& where) {
+  const auto* e = lastEntry(journal, "partition");
+  if (!e || e->size() < 5) return std::nullopt;
+  return PartitionRecord{.records = journalCount((*e)[1], where),
+                         .bins = journalCount((*e)[2], where),
+                         .binBytes = journalCount((*e)[3], where),
+                         .indexChecksum = parseHex64((*e)[4], where)};
+}
+
+// "tile INDEX VOXELS BYTES HEADER-CHECKSUM SVO-NODES OPEN-RAYS"
+std::vector<std::string> TileRecord::fields() const {
+  return {"tile",
+          hex64(tile),
+          std::to_string(voxels),
+          std::to_string(bytes),
+          hex64(checksum),
+          std::to_string(svoNodes),
+          std::to_string(openRays)};
+}
+
+std::optional<TileRecord> TileRecord::parse(const std::vector<std::string>& e,
+                                            const std::string& where) {
+  if (e.size() != 7 || e[0] != "tile") return std::nullopt;
+  return TileRecord{.tile = parseHex64(e[1], where),
+                    .voxels = journalCount(e[2], where),
+                    .bytes = journalCount(e[3], where),
+                    .checksum = parseHex64(e[4], where),
+                    .svoNodes = journalCount(e[5], where),
+                    .openRays = journalCount(e[6], where)};
+}
+
+// "done HEADER-CHECKSUM BYTES"
+std::vector<std::string> DoneRecord::fields() const {
+  return {"done", hex64(headerChecksum), std::to_string(bytes)};
+}
+
+std::optional<DoneRecord> DoneRecord::last(const Journal& journal, const std::string& where) {
+  const auto* e = lastEntry(journal, "done");
+  if (!e || e->size() != 3) return std::nullopt;
+  return DoneRecord{.headerChecksum = parseHex64((*e)[1], where),
+                    .bytes = journalCount((*e)[2], where)};
+}
+
+}  // namespace svodag

@@ -1,0 +1,391 @@
+#include "pipeline/stages.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+
+#include "core/crash_point.h"
+#include "core/error.h"
+#include "core/parallel.h"
+#include "formats/file_io.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "pipeline/build_checks.h"
+#include "pipeline/metadata.h"
+#include "pipeline/progress.h"
+#include "pipeline/resume.h"
+#include "pipeline/tile.h"
+#include "pipeline/workdir.h"
+
+namespace svodag {
+
+namespace fs = std::filesystem;
+
+WorldTransform sceneGrid(const Bounds& bounds, const BuildOptions& options,
+                         const std::string& sceneName, int& depth) {
+  if (options.voxelSize > 0) {
+    depth = depthForVoxelSize(bounds, options.voxelSize, sceneName);
+    return {bounds.min, options.voxelSize};
+  }
+  return fitGrid(bounds, depth, sceneName);
+}
+
+namespace {
+
+// --max-voxels, up front: a closed unit cube meets a plane in at most
+// sqrt(2) (its largest section), so the voxels a triangle touches in
+// conservative (and exact) mode are at least its area in voxel units over
+// sqrt(2): a sound bound for one triangle. The sum over triangles is none
+// (overlapping ones share voxels), so only a triangle alone over the limit
+// is refused here; the tiles are checked as they are built.
+void refuseTrianglesOverTheVoxelLimit(const std::vector<Triangle>& batch,
+                                      const WorldTransform& transform, uint64_t maxVoxels,
+                                      const std::string& file) {
+  for (const Triangle& t : batch) {
+    double u[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int a = 0; a < 3; ++a) u[i][a] = (t.v[i][a] - transform.origin[a]) / transform.voxelSize;
+    const double e1[3] = {u[1][0] - u[0][0], u[1][1] - u[0][1], u[1][2] - u[0][2]};
+    const double e2[3] = {u[2][0] - u[0][0], u[2][1] - u[0][1], u[2][2] - u[0][2]};
+    const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                         e1[0] * e2[1] - e1[1] * e2[0]};
+    const double area = 0.5 * std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double atLeast = std::floor(area / std::sqrt(2.0) *
+                                      (1 - 1e-9));  // below the rounding, never above the truth
+    if (atLeast > double(maxVoxels))
+      throw Error(ErrorKind::Limit,
+                  "the build would exceed its limit of " + std::to_string(maxVoxels) +
+                      " voxels: a triangle of " + file + " alone touches at least " +
+                      std::to_string(uint64_t(atLeast)) + " voxels (its area is " +
+                      std::to_string(uint64_t(area)) +
+                      " square voxels; give a larger --max-voxels or a smaller depth)");
+  }
+}
+
+}  // namespace
+
+// Stage 2: the triangles into bins, unless the bins are there and match
+// the journal (every extent is checked before a tile trusts it).
+std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
+                                             const std::vector<const InputFile*>& goodInputs,
+                                             BuildReport& report) {
+  if (const auto e =
+          PartitionRecord::last(c.planJournal ? *c.planJournal : c.journal, c.work.journal())) {
+    std::error_code error;
+    if (std::filesystem::file_size(c.work.bins(), error) == e->binBytes && !error) {
+      try {
+        auto bins = std::make_unique<TriangleBins>(c.work.bins());
+        if (bins->indexChecksum() == e->indexChecksum) {
+          bins->verify();
+          report.binnedTriangles = e->records;
+          return bins;
+        }
+      } catch (const Error&) {
+        // damaged: partition again
+      }
+    }
+  }
+  if (c.planJournal)
+    throw Error(ErrorKind::Input,
+                c.work.bins() + ": the plan's bins are missing or damaged (run svodag plan again)");
+  const uint64_t binBytes =
+      uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20);
+  checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
+  checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
+  c.progress.beginStage("partition", report.triangles, "triangles");
+  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
+  std::vector<Triangle> batch;
+  for (const InputFile* input : goodInputs) {
+    auto stream = openTriangleStream(*input, c.read);
+    while (stream->next(batch, kBatchTriangles) > 0) {
+      if (c.options.maxVoxels > 0 && c.fill == Fill::Surface &&
+          (c.mode == VoxelMode::Conservative || c.mode == VoxelMode::Exact))
+        refuseTrianglesOverTheVoxelLimit(batch, c.transform, c.options.maxVoxels, input->path());
+      partitioner.add(batch);
+      c.progress.advance(batch.size());
+      c.progress.addTriangles(batch.size());
+      crashPoint("partition-batch");
+    }
+  }
+  const PartitionSummary summary = partitioner.finish();
+  crashPoint("partition-done");
+  c.journal.append(PartitionRecord{.records = summary.records,
+                                   .bins = summary.bins,
+                                   .binBytes = summary.binBytes,
+                                   .indexChecksum = summary.indexChecksum}
+                       .fields());
+  report.binnedTriangles = summary.records;
+  c.progress.endStage();
+  return std::make_unique<TriangleBins>(c.work.bins());
+}
+
+// Stage 3: the tiles. Each bin feeds its tile (or, for solid fill, every
+// tile of its column). Tiles the journal has, whose files check out, stay.
+// Returns the tiles that hold voxels, in order.
+std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bins,
+                                   BuildReport& report) {
+  std::vector<uint64_t> tiles;
+  if (c.binBy == BinBy::Tile) {
+    tiles = bins.bins();
+  } else {
+    for (uint64_t column : bins.bins())
+      for (int64_t tz = 0; tz < c.grid.tilesPerAxis(); ++tz)
+        tiles.push_back(c.grid.tileIndex(int64_t(column / uint64_t(c.grid.tilesPerAxis())),
+                                         int64_t(column % uint64_t(c.grid.tilesPerAxis())), tz));
+    std::sort(tiles.begin(), tiles.end());
+  }
+  auto binOf = [&](uint64_t tile) { return c.binBy == BinBy::Tile ? tile : c.grid.columnOf(tile); };
+  std::map<uint64_t, TileRecord> finished;
+  for (const Journal* journal : c.tileJournals)
+    for (const auto& e : journal->entries())
+      if (const auto record = TileRecord::parse(e, c.work.journal()))
+        finished[record->tile] = *record;
+  std::vector<uint64_t> todo;
+  uint64_t reused = 0;  // empty tiles too: the progress counts every tile
+  // What the finished tiles hold, for the limits (--max-voxels, --max-disk).
+  uint64_t keptVoxels = 0, keptBytes = 0, largestTileBytes = 1u << 20;
+  for (uint64_t tile : tiles) {
+    if (c.shards > 1 && tile % uint64_t(c.shards) != uint64_t(c.shard))
+      continue;  // another shard's: not read here
+    const auto it = finished.find(tile);
+    bool good = it != finished.end();
+    if (good && it->second.voxels > 0) {
+      std::error_code error;
+      good = std::filesystem::exists(c.work.tile(tile), error) &&
+             std::filesystem::file_size(c.work.tile(tile), error) == it->second.bytes;
+      try {
+        // Every byte checked, and the file the journal names.
+        good = good &&
+               SvdagFile::open(c.work.tile(tile)).contents().headerChecksum == it->second.checksum;
+      } catch (const Error&) {
+        good = false;
+      }
+    }
+    if (!good) {
+      todo.push_back(tile);
+      continue;
+    }
+    ++reused;
+    // The report counts the tiles that hold voxels, and these among them.
+    if (it->second.voxels > 0) ++report.tilesReused;
+    keptVoxels += it->second.voxels;
+    keptBytes += it->second.bytes;
+  }
+  if (!c.buildTiles && !todo.empty()) {
+    // A merge builds no tile: say which are missing, and whose they are.
+    std::string list;
+    std::sort(todo.begin(), todo.end());
+    for (size_t i = 0; i < todo.size() && i < 20; ++i)
+      list += (i ? ", " : "") + std::to_string(todo[i]);
+    if (todo.size() > 20) list += ", ...";
+    // For each shard count the shards were run with, the shards they belong to.
+    std::set<int> shardCounts;
+    for (const std::string& path : c.work.shardJournals())
+      shardCounts.insert(std::stoi(path.substr(path.rfind('-') + 1)));
+    std::string owners;
+    for (int n : shardCounts) {
+      std::set<uint64_t> shards;
+      for (uint64_t tile : todo) shards.insert(tile % uint64_t(n));
+      owners += "; in shards";
+      for (uint64_t i : shards) owners += " " + std::to_string(i) + "/" + std::to_string(n);
+    }
+    throw Error(ErrorKind::Usage, c.work.root() + ": " + std::to_string(todo.size()) + " of " +
+                                      std::to_string(tiles.size()) +
+                                      " tiles are missing or damaged: tiles " + list + owners +
+                                      " (run svodag tile --work " + c.work.root() +
+                                      " --shard I/N for them)");
+  }
+  // The largest bins first, so that no thread is left with a big one at the end.
+  report.tilesBuilt = todo.size();
+  report.tileJobsReused = reused;
+  std::vector<std::pair<uint64_t, uint64_t>> bySize;  // (triangles, tile)
+  for (uint64_t tile : todo) bySize.push_back({bins.triangles(binOf(tile)), tile});
+  std::stable_sort(bySize.begin(), bySize.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (size_t i = 0; i < todo.size(); ++i) todo[i] = bySize[i].second;
+  keptBytes += filesBytes({c.work.bins()});
+  // Checked before each tile (the disk: room for one more of the largest so
+  // far) and after it (the limits): a build stops at the next tile.
+  auto checkLimits = [&](const std::string& where) {
+    if (c.options.maxVoxels > 0 && keptVoxels > c.options.maxVoxels)
+      throw Error(ErrorKind::Limit, "the build exceeded its limit of " +
+                                        std::to_string(c.options.maxVoxels) + " voxels " + where +
+                                        " (" + std::to_string(keptVoxels) +
+                                        " voxels in its finished tiles; they are kept: run it "
+                                        "again with a larger --max-voxels to continue)");
+    checkDiskLimit(c.options.maxDisk, keptBytes, 0, where);
+  };
+  checkLimits("before building the tiles");
+  checkFreeSpace(c.work.root(), largestTileBytes, "building the tiles");
+  c.progress.beginStage("tiles", tiles.size(), "tiles");
+  c.progress.advance(reused);
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex finishedLock;
+  VoxelizeStats totals;
+  report.tileThreads =
+      std::min(tileThreads(c.grid.tileDepth, c.budget, c.threads, c.fill == Fill::Solid),
+               int(std::max<size_t>(1, todo.size())));
+  // Each tile in flight gets its share of the half of the budget the tiles
+  // have: a tile whose voxels need more (a few triangles across a deep grid)
+  // is refused with the figures instead of taking the machine's memory.
+  const uint64_t tileShare = uint64_t(double(c.budget) * 0.5 / report.tileThreads);
+  auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
+  onThreads(report.tileThreads, [&](int) {
+    try {
+      for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
+        const uint64_t tile = todo[i];
+        {
+          std::lock_guard guard(finishedLock);
+          checkFreeSpace(c.work.root(), largestTileBytes, "building tile " + std::to_string(tile));
+        }
+        TileOutcome outcome;
+        try {
+          outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill,
+                              c.work.tile(tile), tileShare);
+        } catch (const MemoryShareExceeded& e) {
+          const uint64_t edge = uint64_t{1} << c.grid.tileDepth;
+          throw Error(ErrorKind::Usage,
+                      c.sceneName + ": tile " + std::to_string(tile) + " (" + std::to_string(edge) +
+                          "^3 voxels) needs " + e.what() + ", more than its " + mib(tileShare) +
+                          " of the " + mib(c.budget) + " --memory on " +
+                          std::to_string(report.tileThreads) + " thread" +
+                          (report.tileThreads > 1 ? "s" : "") +
+                          ": give more --memory or a smaller --depth (finished tiles are kept)");
+        }
+        crashPoint("tile-built");
+        // Solid fill: each tile of a column sees the column's open rays; count them once.
+        const bool countRays = c.binBy == BinBy::Tile || c.grid.tileCoord(tile).z == 0;
+        const TileRecord record{.tile = tile,
+                                .voxels = outcome.voxels,
+                                .bytes = outcome.fileBytes,
+                                .checksum = outcome.headerChecksum,
+                                .svoNodes = outcome.svoNodes,
+                                .openRays = countRays ? outcome.voxelize.openRays : 0};
+        c.journal.append(record.fields());
+        crashPoint("tile-journaled");
+        {
+          std::lock_guard guard(finishedLock);
+          finished[tile] = record;
+          totals.candidatePairs += outcome.voxelize.candidatePairs;
+          totals.exactTests += outcome.voxelize.exactTests;
+          keptVoxels += outcome.voxels;
+          keptBytes += outcome.fileBytes;
+          largestTileBytes = std::max(largestTileBytes, outcome.fileBytes);
+          checkLimits("at tile " + std::to_string(tile));
+        }
+        c.progress.advance();
+        c.progress.addVoxels(outcome.voxels);
+      }
+    } catch (...) {
+      failed = true;
+      throw;
+    }
+  });
+  c.progress.endStage();
+  report.candidatePairs = totals.candidatePairs;
+  report.exactTests = totals.exactTests;
+  if (c.shards > 1) {
+    // A shard's report: its own tiles.
+    for (uint64_t tile : tiles)
+      if (tile % uint64_t(c.shards) == uint64_t(c.shard) && finished.count(tile))
+        report.voxels += finished.at(tile).voxels, ++report.tiles;
+    return {};
+  }
+
+  std::vector<TileDagFile> tileFiles;
+  uint64_t openRays = 0;
+  for (uint64_t tile : tiles) {
+    const TileRecord& r = finished.at(tile);
+    report.voxels += r.voxels;
+    report.svoNodes += r.svoNodes;
+    openRays += r.openRays;
+    if (r.voxels > 0) tileFiles.push_back({tile, c.work.tile(tile)});
+  }
+  report.tiles = tileFiles.size();
+  // The octree's nodes above the tiles: the tiles' distinct ancestors.
+  std::vector<uint64_t> ancestors;
+  for (const auto& t : tileFiles) ancestors.push_back(t.tile);
+  for (int g = c.grid.tileLevels() - 1; g >= 0; --g) {
+    for (uint64_t& key : ancestors) key >>= 3;
+    ancestors.erase(std::unique(ancestors.begin(), ancestors.end()), ancestors.end());
+    report.svoNodes += ancestors.size();
+  }
+  if (tileFiles.empty())
+    throw Error(
+        ErrorKind::Input,
+        c.sceneName + (c.fill == Fill::Solid
+                           ? ": no voxel centre is inside the mesh (is it closed? " +
+                                 std::to_string(openRays) + " rays met it an odd number of times)"
+                           : ": no voxels (the mesh lies outside the grid)"));
+
+  return tileFiles;
+}
+
+// Stage 4: merge the tiles level by level, then the levels above them.
+MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tileFiles,
+                     BuildReport& report) {
+  c.work.clearLevels();  // what a killed merge left
+  std::vector<std::string> tilePaths;
+  for (const auto& t : tileFiles) tilePaths.push_back(t.path);
+  // The merged levels, and per level a remapped copy of the tiles' level and its map.
+  const uint64_t tileBytes = filesBytes(tilePaths);
+  checkFreeSpace(c.work.root(), 3 * tileBytes, "before merging the tiles");
+  checkDiskLimit(c.options.maxDisk, tileBytes + filesBytes({c.work.bins()}), 3 * tileBytes,
+                 "before merging the tiles");
+  c.progress.beginStage("merge", uint64_t(c.grid.depth - 1), "levels");
+  MergeOptions merge;
+  merge.levelPath = [&](int g) { return c.work.level(g); };
+  merge.scratchPath = [&](const std::string& name) { return c.work.scratch(name); };
+  merge.onLevel = [&](int) {
+    c.progress.advance();
+    crashPoint("merge-level");
+  };
+  merge.threads = c.threads;
+  MergedDag merged = mergeTileDags(c.grid, tileFiles, merge);
+  c.progress.advance(uint64_t(c.grid.tileLevels()));
+  c.progress.endStage();
+  for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;
+
+  return merged;
+}
+
+// Stage 5: the file, atomically: it exists whole or not at all.
+// The journal says "done" with the file's header checksum and size before
+// the file is renamed into place: a run killed after the rename finds its
+// output finished (finishWrittenBuild), one killed before it writes it again.
+void writeStage(const BuildContext& c, const MergedDag& merged,
+                const std::vector<SourceFile>& sources, BuildReport& report) {
+  const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
+  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20),
+                 "writing " + c.options.output);
+  c.progress.beginStage("write", 1, "files");
+  writeSvdagLevels(
+      c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
+      buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
+                    report.skippedTriangles, report.voxels),
+      {.flushToDisk = true,
+       .afterSection = [] { crashPoint("write-section"); },
+       .beforeRename =
+           [&](uint64_t headerChecksum, uint64_t bytes) {
+             // The command checked the output at its start; another build
+             // with its own work directory may have written it since.
+             if (!c.options.force && fs::exists(c.options.output))
+               throw Error(ErrorKind::Usage, c.options.output +
+                                                 ": exists already (written while this build ran); "
+                                                 "give --force to replace it (" +
+                                                 c.work.root() + " keeps the finished work)");
+             c.journal.append(
+                 DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
+           }});
+  crashPoint("output-renamed");
+  report.fileBytes = std::filesystem::file_size(c.options.output);
+  c.progress.advance();
+  c.progress.endStage();
+}
+
+}  // namespace svodag
