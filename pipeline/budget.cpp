@@ -8,7 +8,7 @@
 
 #include "core/error.h"
 #include "core/morton.h"
-#include "pipeline/build.h"
+#include "pipeline/budget.h"
 
 namespace svodag {
 
@@ -89,9 +89,7 @@ double tileBytes(int k, bool solid) {
 }  // namespace
 
 int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid) {
-  // Half of the budget goes to the tiles in flight, one per thread; the rest
-  // is for the bins being read, the merge and the reporter.
-  const double perTile = double(memoryBudget) * 0.5 / std::max(1, threads);
+  const double perTile = double(MemoryPlan::of(memoryBudget).tiles) / std::max(1, threads);
   int k = kMinDepth;
   while (k < depth && tileBytes(k + 1, solid) <= perTile) ++k;
   // At least 512 tiles' worth of grid when the grid allows it, so that the
@@ -105,7 +103,7 @@ int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid) {
 
 int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid) {
   // Fewer tiles at once when tiles had to be larger than the budget's share.
-  const double fit = double(memoryBudget) * 0.5 / tileBytes(tileDepth, solid);
+  const double fit = double(MemoryPlan::of(memoryBudget).tiles) / tileBytes(tileDepth, solid);
   return std::clamp(int(fit), 1, std::max(1, threads));
 }
 

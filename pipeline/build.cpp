@@ -9,7 +9,6 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <span>
-#include <thread>
 
 #include "core/crash_point.h"
 #include "core/error.h"
@@ -134,7 +133,7 @@ BuildReport buildInMemory(const BuildOptions& options) {
   // Parameters first: a typo must not cost a pass over the inputs.
   const VoxelMode mode = parseMode(options.mode);
   const Fill fill = parseFill(options.fill);
-  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(options.threads);
   ReadOptions read;
   read.skipBad = options.skipBad;
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
@@ -176,7 +175,7 @@ BuildReport build(const BuildOptions& options) {
   const VoxelMode mode = parseMode(options.mode);
   const Fill fill = parseFill(options.fill);
   Progress progress(parseProgressFormat(options.progress));
-  const int threads = options.threads > 0 ? options.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(options.threads);
   const uint64_t budget = options.memoryBudget > 0 ? options.memoryBudget : defaultMemoryBudget();
   // Each input is opened once and read through that descriptor by every
   // pass (checksum, scan, partition), so that all of them read one file; a
@@ -187,7 +186,7 @@ BuildReport build(const BuildOptions& options) {
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
   ReadOptions read;
   read.skipBad = options.skipBad;
-  read.vertexMemoryBudget = budget / 4;
+  read.vertexMemoryBudget = MemoryPlan::of(budget).vertexStore;
 
   // The work directory: a rerun of the same build continues; a different
   // build is refused unless --force.
@@ -284,7 +283,7 @@ BuildReport build(const BuildOptions& options) {
                              .fill = fill,
                              .binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile,
                              .threads = threads,
-                             .budget = budget,
+                             .memory = MemoryPlan::of(budget),
                              .read = read,
                              .work = work,
                              .journal = journal,

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/budget.h"  // --memory: parseMemoryBudget, defaultMemoryBudget
+
 namespace svodag {
 
 struct ImportedVolume;  // formats/vdb.h
@@ -80,6 +82,7 @@ struct BuildReport {
   uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)
   uint64_t peakResidentBytes = 0;
   uint64_t memoryBudget = 0;
+  uint64_t mergeBufferBytes = 0;  // each of the merge's read and map buffers per tile (its MemoryPlan share)
   std::vector<std::string> skippedInputs;  // "file: reason" for inputs left out
   std::vector<std::string> inputWarnings;  // TriangleStream::warnings() of each input
   int depth = 0;
@@ -97,28 +100,6 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options);
 BuildReport buildInMemory(const BuildOptions& options);
 BuildReport buildShard(const ShardOptions& options);
 BuildReport mergePlanned(const MergePlanOptions& options);
-
-// The memory the build may use at most: the machine's, or the cgroup's
-// limit when lower; `source` says which, for messages.
-struct MachineMemory {
-  uint64_t bytes = 0;
-  std::string source;
-};
-MachineMemory machineMemory();
-// The smallest budget a build is given: the partition's buffer, the
-// vertices and a tile of the smallest depth fit in it.
-constexpr uint64_t kMinimumMemoryBudget = uint64_t{64} << 20;
-// Half of machineMemory(), and at least kMinimumMemoryBudget.
-uint64_t defaultMemoryBudget();
-// --memory: parseByteSize, then refused below kMinimumMemoryBudget and
-// above machineMemory(), naming the bound (Error Usage).
-uint64_t parseMemoryBudget(const std::string& text, const std::string& what);
-// "512M", "2G", "1.5G", "1048576" -> bytes (K, M, G, T are powers of 1024).
-uint64_t parseByteSize(const std::string& text, const std::string& what);
-// The tile depth for a grid depth, a memory budget and thread count.
-int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = false);
-// How many tiles to build at once within the budget (at most `threads`).
-int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false);
 
 // The active voxels of an OpenVDB grid, as importVdb (formats/vdb.h, in
 // svodag::vdb, which the pipeline does not link) read them from vdbPath, as

@@ -9,9 +9,9 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "core/morton.h"
 #include "formats/file_io.h"
 #include "pipeline/build.h"
@@ -75,8 +75,7 @@ struct PlannedWork {
 // The context of a shard or a merge over a planned work directory.
 BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption,
                             uint64_t memoryBudget, int shard, int shards, bool buildTiles) {
-  const int threads =
-      threadOption > 0 ? threadOption : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(threadOption);
   const uint64_t budget = memoryBudget > 0 ? memoryBudget : defaultMemoryBudget();
   checkOpenFileLimit(threads);
   p.read.skipBad = p.options.skipBad;
@@ -87,7 +86,7 @@ BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption
                  .fill = fill,
                  .binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile,
                  .threads = threads,
-                 .budget = budget,
+                 .memory = MemoryPlan::of(budget),
                  .read = p.read,
                  .work = *p.work,
                  .journal = p.shard ? *p.shard : *p.plan,

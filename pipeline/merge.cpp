@@ -145,8 +145,11 @@ std::vector<uint64_t> regions(const std::vector<uint64_t>& sizes) {
   return offsets;
 }
 
-// Each tile's buffers in pass B: about 16 MiB for all of them together.
-size_t bufferPerTile(size_t tiles) { return std::clamp<size_t>((size_t{16} << 20) / std::max<size_t>(1, tiles), 256, size_t{256} << 10); }
+// Each tile's buffers in pass B: `bytes` for all of them together (a read
+// and a map buffer per tile); beyond 256 KiB a buffer reads no faster.
+size_t bufferPerTile(size_t tiles, uint64_t bytes) {
+  return size_t(std::clamp<uint64_t>(bytes / 2 / std::max<size_t>(1, tiles), 256, uint64_t{256} << 10));
+}
 
 // Pass A of a level: every tile's nodes with their children's references
 // replaced by the merged ones (from the level below's map), into the tile's
@@ -190,13 +193,12 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
 
 // Pass B of the leaf level: a k-way merge of the tiles' sorted leaves.
 uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
-                     const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path) {
+                     const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path, size_t buffer) {
   using Head = std::pair<uint64_t, uint32_t>;  // mask, tile
   std::priority_queue<Head, std::vector<Head>, std::greater<Head>> heap;
   std::vector<uint64_t> pos(tileCount, 0);
   std::vector<RegionReader> readers;
   std::vector<MapWriter> maps;
-  const size_t buffer = bufferPerTile(tileCount);
   auto leafAt = [&](uint32_t t) {
     uint64_t mask;
     std::memcpy(&mask, readers[t].at(pos[t] * 8, 8), 8);
@@ -232,7 +234,7 @@ uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped, const std::v
 // Pass B of an interior level: a k-way merge of the tiles' remapped nodes
 // (sorted, because the remapping is increasing), equal nodes folded.
 uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
-                       const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path) {
+                       const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path, size_t buffer) {
   struct Cursor {
     RegionReader reader;
     MapWriter map;
@@ -241,7 +243,6 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
     int length = 0;
   };
   std::vector<Cursor> cursors;
-  const size_t buffer = bufferPerTile(tileCount);
   auto load = [&](uint32_t t) {
     Cursor& c = cursors[t];
     std::memcpy(&c.node[0], c.reader.at(c.pos * 4, 4), 4);
@@ -383,8 +384,10 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
     childMap.reset();
     auto map = std::make_unique<ScratchFile>(options.scratchPath("map"), mapRegions.back());
     out.levelFiles[size_t(l)] = options.levelPath(g);
-    out.nodesPerLevel[size_t(g)] = l == tileLeaf ? mergeLeaves(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)])
-                                                 : mergeInterior(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)]);
+    const size_t buffer = bufferPerTile(states.size(), options.bufferBytes);
+    out.bufferPerTile = buffer;
+    out.nodesPerLevel[size_t(g)] = l == tileLeaf ? mergeLeaves(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)], buffer)
+                                                 : mergeInterior(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)], buffer);
     remapped.reset();
     childMap = std::move(map);
     childMapRegions = mapRegions;

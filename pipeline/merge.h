@@ -33,6 +33,7 @@ struct MergedDag {
   std::vector<std::vector<uint32_t>> topLevels;  // global levels 0 .. tileLevels-1, in memory
   std::vector<std::string> levelFiles;           // global levels tileLevels .. depth-2, raw bytes
   std::vector<uint64_t> nodesPerLevel;           // every level, root first
+  uint64_t bufferPerTile = 0;                    // the bytes of each of pass B's buffers
 
   // The levels in the order writeSvdagLevels takes them (views into topLevels).
   std::vector<LevelSource> levels() const;
@@ -43,6 +44,9 @@ struct MergeOptions {
   std::function<std::string(const std::string&)> scratchPath;  // a scratch file by name (removed when done)
   std::function<void(int)> onLevel;                     // after each level (progress, crash points)
   int threads = 1;                                      // for pass A
+  // Pass B's buffers, every tile's read and map buffers together
+  // (MemoryPlan::mergeBuffers); the output does not depend on it.
+  uint64_t bufferBytes = uint64_t{16} << 20;
 };
 
 MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options);

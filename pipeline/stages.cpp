@@ -97,7 +97,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
   checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
   checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
   c.progress.beginStage("partition", report.triangles, "triangles");
-  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.budget / 4);
+  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.memory.partitionBuffer);
   std::vector<Triangle> batch;
   for (const InputFile* input : goodInputs) {
     auto stream = openTriangleStream(*input, c.read);
@@ -228,12 +228,12 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   std::mutex finishedLock;
   VoxelizeStats totals;
   report.tileThreads =
-      std::min(tileThreads(c.grid.tileDepth, c.budget, c.threads, c.fill == Fill::Solid),
+      std::min(tileThreads(c.grid.tileDepth, c.memory.total, c.threads, c.fill == Fill::Solid),
                int(std::max<size_t>(1, todo.size())));
   // Each tile in flight gets its share of the half of the budget the tiles
   // have: a tile whose voxels need more (a few triangles across a deep grid)
   // is refused with the figures instead of taking the machine's memory.
-  const uint64_t tileShare = uint64_t(double(c.budget) * 0.5 / report.tileThreads);
+  const uint64_t tileShare = c.memory.perTile(report.tileThreads);
   auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
   onThreads(report.tileThreads, [&](int) {
     try {
@@ -252,7 +252,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           throw Error(ErrorKind::Usage,
                       c.sceneName + ": tile " + std::to_string(tile) + " (" + std::to_string(edge) +
                           "^3 voxels) needs " + e.what() + ", more than its " + mib(tileShare) +
-                          " of the " + mib(c.budget) + " --memory on " +
+                          " of the " + mib(c.memory.total) + " --memory on " +
                           std::to_string(report.tileThreads) + " thread" +
                           (report.tileThreads > 1 ? "s" : "") +
                           ": give more --memory or a smaller --depth (finished tiles are kept)");
@@ -346,10 +346,12 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
     crashPoint("merge-level");
   };
   merge.threads = c.threads;
+  merge.bufferBytes = c.memory.mergeBuffers;
   MergedDag merged = mergeTileDags(c.grid, tileFiles, merge);
   c.progress.advance(uint64_t(c.grid.tileLevels()));
   c.progress.endStage();
   for (uint64_t n : merged.nodesPerLevel) report.dagNodes += n;
+  report.mergeBufferBytes = merged.bufferPerTile;
 
   return merged;
 }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/world.h"
+#include "pipeline/budget.h"
 #include "formats/mesh/triangle_stream.h"  // ReadOptions
 #include "pipeline/merge.h"
 #include "pipeline/partition.h"
@@ -34,7 +35,7 @@ struct BuildContext {
   Fill fill;
   BinBy binBy;
   int threads;
-  uint64_t budget;
+  MemoryPlan memory;
   const ReadOptions& read;
   const WorkDir& work;
   Journal& journal;  // where this step records what it finished

@@ -10,16 +10,13 @@
 #include <thread>
 #include <vector>
 
+#include "core/parallel.h"  // threadCount
 #include "core/voxel_set.h"
 #include "core/world.h"
 #include "formats/mesh/mesh.h"
 #include "render/render.h"
 
 namespace svodag::bench {
-
-inline int threadCount(int threads) {
-  return threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-}
 
 // Runs `work` on `threads` threads (this one among them) and returns the
 // wall seconds from the first start to the last finish.

@@ -1,0 +1,62 @@
+#pragma once
+// The build's memory plan: how one --memory budget is shared between the
+// stages, each share named once with the reason for its size (the one
+// place that splits --memory; docs/memory.md has the measurements).
+#include <cstdint>
+#include <string>
+
+namespace svodag {
+
+struct MemoryPlan {
+  uint64_t total = 0;  // --memory, or defaultMemoryBudget()
+  // The scan and the partition hold each input's vertices (an indexed mesh
+  // is read by reference) and spill them to an unlinked file beyond this.
+  uint64_t vertexStore = 0;
+  // The partition buffers triangle records per bin before each write; it
+  // runs at the same time as the vertex store, so the two take a quarter each.
+  uint64_t partitionBuffer = 0;
+  // The tiles in flight (one per tile thread) share half: the vertex store
+  // and the partition buffer are gone by then, the bins are read in pieces,
+  // and the rest is for the reporter and the libraries.
+  uint64_t tiles = 0;
+  // The merge's read and map buffers, every tile's at once in its pass B: it
+  // runs after the tiles, so it may take what the partition took, a quarter.
+  uint64_t mergeBuffers = 0;
+
+  static MemoryPlan of(uint64_t budget) {
+    return {.total = budget,
+            .vertexStore = budget / 4,
+            .partitionBuffer = budget / 4,
+            .tiles = budget / 2,
+            .mergeBuffers = budget / 4};
+  }
+  // Each tile's share when `tilesAtOnce` are built at once.
+  uint64_t perTile(int tilesAtOnce) const {
+    return tiles / uint64_t(tilesAtOnce > 0 ? tilesAtOnce : 1);
+  }
+};
+
+// The memory the build may use at most: the machine's, or the cgroup's
+// limit when lower; `source` says which, for messages.
+struct MachineMemory {
+  uint64_t bytes = 0;
+  std::string source;
+};
+MachineMemory machineMemory();
+// The smallest budget a build is given: the partition's buffer, the
+// vertices and a tile of the smallest depth fit in it.
+constexpr uint64_t kMinimumMemoryBudget = uint64_t{64} << 20;
+// Half of machineMemory(), and at least kMinimumMemoryBudget.
+uint64_t defaultMemoryBudget();
+// --memory: parseByteSize, then refused below kMinimumMemoryBudget and
+// above machineMemory(), naming the bound (Error Usage).
+uint64_t parseMemoryBudget(const std::string& text, const std::string& what);
+// "512M", "2G", "1.5G", "1048576" -> bytes (K, M, G, T are powers of 1024).
+uint64_t parseByteSize(const std::string& text, const std::string& what);
+// The tile depth for a grid depth, a memory budget and thread count: the
+// largest whose worst-case tile fits MemoryPlan::tiles over the threads.
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = false);
+// How many tiles to build at once within the budget (at most `threads`).
+int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false);
+
+}  // namespace svodag
