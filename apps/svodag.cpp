@@ -13,6 +13,7 @@
 #include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
+#include "core/interrupter.h"
 #include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
 #include "formats/svdag.h"
@@ -104,7 +105,7 @@ int runBuildEach(const BuildOptions& batch) {
     try {
       runBuild(one);
     } catch (const Error& e) {
-      if (batch.strict) throw;
+      if (batch.strict || e.kind() == ErrorKind::Cancelled) throw;  // a cancel stops the batch, not one input
       failures.push_back(input + ": " + e.what());
       worst = std::max(worst, static_cast<int>(e.kind()));
     }
@@ -193,6 +194,12 @@ int main(int argc, char** argv) {
   if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
 
   try {
+    if (*buildCmd || *planCmd || *tileCmd || *mergeCmd) {
+      // Ctrl-C and SIGTERM (svodag-serve's DELETE) stop a build at its next
+      // check, with exit 8 and a work directory that resumes.
+      installInterruptHandlers();
+      build.interrupter = shard.interrupter = mergePlan.interrupter = &processInterrupter();
+    }
     if (*buildCmd) {
       if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";

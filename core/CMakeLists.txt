@@ -1,5 +1,6 @@
 add_library(svodag_core
   crash_point.cpp
+  interrupter.cpp
   dag.cpp
   svo.cpp
   voxel_set.cpp

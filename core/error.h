@@ -13,6 +13,7 @@ enum class ErrorKind {
   Format = 4,    // a .svdag file that fails validation
   Io = 5,        // reading or writing the disk failed
   Limit = 7,     // a build exceeded a limit set for it (--max-voxels, --max-disk)
+  Cancelled = 8, // SIGINT or SIGTERM stopped a build at its next check (core/interrupter.h)
   Internal = 70  // a broken invariant: a bug in svodag
 };
 

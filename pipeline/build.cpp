@@ -12,6 +12,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "core/interrupter.h"
 #include "core/parallel.h"
 #include "formats/file_io.h"
 #include "formats/mesh/triangle_stream.h"
@@ -50,7 +51,8 @@ void include(Bounds& bounds, bool& any, const Point3& v) {
 // scene). With `badInputs`, an input that fails to read is left out and
 // named there, instead of failing the build.
 SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& read, Progress* progress = nullptr,
-                    std::vector<std::pair<size_t, std::string>>* badInputs = nullptr) {
+                    std::vector<std::pair<size_t, std::string>>* badInputs = nullptr,
+                    const Interrupter& interrupter = Interrupter::never()) {
   SceneScan scan;
   bool any = false;
   std::vector<Triangle> batch;
@@ -65,6 +67,7 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
         file.triangles += batch.size();
         if (progress) progress->addTriangles(batch.size());
         crashPoint("scan-batch");
+        interrupter.check("while scanning " + inputs[index].path());
       }
       file.skipped = stream->skippedTriangles();
       file.warnings = stream->warnings();
@@ -175,6 +178,7 @@ BuildReport build(const BuildOptions& options) {
   const VoxelMode mode = parseMode(options.mode);
   const Fill fill = parseFill(options.fill);
   Progress progress(parseProgressFormat(options.progress));
+  const Interrupter& stop = options.interrupter ? *options.interrupter : Interrupter::never();
   const int threads = threadCount(options.threads);
   const uint64_t budget = options.memoryBudget > 0 ? options.memoryBudget : defaultMemoryBudget();
   // Each input is opened once and read through that descriptor by every
@@ -249,7 +253,8 @@ BuildReport build(const BuildOptions& options) {
     for (uint64_t index : scanned->badInputs) badInputs.push_back({index, "left out (see the first run's report)"});
   } else {
     progress.beginStage("scan", options.inputs.size(), "files");
-    scan = scanScene(inputs, read, &progress, options.strict ? nullptr : &badInputs);
+    stop.check("before the scan");
+    scan = scanScene(inputs, read, &progress, options.strict ? nullptr : &badInputs, stop);
     progress.endStage();
   }
   std::vector<const InputFile*> goodInputs;
@@ -291,7 +296,8 @@ BuildReport build(const BuildOptions& options) {
                              .grid = TileGrid{depth, tileDepth},
                              .transform = transform,
                              .sceneName = sceneName,
-                             .tileJournals = {&journal}};
+                             .tileJournals = {&journal},
+                             .interrupter = stop};
   const std::unique_ptr<TriangleBins> bins = partitionStage(context, goodInputs, report);
   if (options.planOnly) {
     checkUnchanged(inputs, work);

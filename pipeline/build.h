@@ -15,6 +15,7 @@
 namespace svodag {
 
 struct ImportedVolume;  // formats/vdb.h
+class Interrupter;      // core/interrupter.h
 
 struct BuildOptions {
   std::vector<std::string> inputs;
@@ -39,6 +40,9 @@ struct BuildOptions {
   // not part of the manifest: a rerun with larger ones continues. 0: none.
   uint64_t maxVoxels = 0;  // voxels in the tiles built and kept
   uint64_t maxDisk = 0;    // bytes the work directory may hold
+  // Checked at each stage, tile and merge level: once interrupted the build
+  // stops with Error Cancelled and its work directory resumes. None: never.
+  const Interrupter* interrupter = nullptr;
 };
 
 // The tiled build in steps, for a cluster's scheduler (docs/cluster.md):
@@ -53,6 +57,7 @@ struct ShardOptions {
   int threads = 0;
   uint64_t memoryBudget = 0;
   std::string progress = "none";
+  const Interrupter* interrupter = nullptr;  // as BuildOptions::interrupter
 };
 struct MergePlanOptions {
   std::string workDir;
@@ -62,6 +67,7 @@ struct MergePlanOptions {
   std::string progress = "none";
   bool keepWork = false;
   bool force = false;  // replace an output that appears while the merge runs
+  const Interrupter* interrupter = nullptr;  // as BuildOptions::interrupter
 };
 
 struct BuildReport {

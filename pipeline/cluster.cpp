@@ -74,7 +74,7 @@ struct PlannedWork {
 
 // The context of a shard or a merge over a planned work directory.
 BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption,
-                            uint64_t memoryBudget, int shard, int shards, bool buildTiles) {
+                            uint64_t memoryBudget, int shard, int shards, bool buildTiles, const Interrupter* interrupter) {
   const int threads = threadCount(threadOption);
   const uint64_t budget = memoryBudget > 0 ? memoryBudget : defaultMemoryBudget();
   checkOpenFileLimit(threads);
@@ -98,7 +98,8 @@ BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption
                  .shard = shard,
                  .shards = shards,
                  .buildTiles = buildTiles,
-                 .planJournal = p.plan.get()};
+                 .planJournal = p.plan.get(),
+                 .interrupter = interrupter ? *interrupter : Interrupter::never()};
   if (p.shard) c.tileJournals.push_back(p.shard.get());
   for (const auto& j : p.shardJournals) c.tileJournals.push_back(j.get());
   return c;
@@ -174,7 +175,7 @@ BuildReport buildShard(const ShardOptions& s) {
     removeStaleTemporaries(folder);
   Progress progress(parseProgressFormat(s.progress));
   const BuildContext c =
-      plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true);
+      plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true, s.interrupter);
   const std::unique_ptr<TriangleBins> bins =
       partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   tileStage(c, *bins, p.report);
@@ -210,7 +211,7 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   p.options.output = m.output;
   p.options.force = m.force;
   Progress progress(parseProgressFormat(m.progress));
-  const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false);
+  const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false, m.interrupter);
   const std::unique_ptr<TriangleBins> bins =
       partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);

@@ -157,12 +157,13 @@ size_t bufferPerTile(size_t tiles, uint64_t bytes) {
 // child map are all it holds. Leaves are copied as they are.
 void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const ScratchFile* childMap,
                 const std::vector<uint64_t>& childMapRegions, const ScratchFile& remapped,
-                const std::vector<uint64_t>& remappedRegions, int threads) {
+                const std::vector<uint64_t>& remappedRegions, int threads, const Interrupter& interrupter) {
   std::atomic<size_t> next{0};
   onThreads(threads, [&](int) {
     std::vector<uint32_t> words, map;
     std::vector<uint8_t> bytes;
     for (size_t t; (t = next.fetch_add(1)) < tiles.size();) {
+      interrupter.check("while merging the tiles");
       const auto [offset, size] = tiles[t].levels[size_t(l)];
       bytes.resize(size_t(size));
       const int fd = ::open(tiles[t].path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -380,7 +381,8 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
     const auto remappedRegions = regions(levelSizes(l));
     const auto mapRegions = regions(mapSizes(l));
     auto remapped = std::make_unique<ScratchFile>(options.scratchPath("remapped"), remappedRegions.back());
-    remapLevel(states, l, l == tileLeaf, childMap.get(), childMapRegions, *remapped, remappedRegions, options.threads);
+    remapLevel(states, l, l == tileLeaf, childMap.get(), childMapRegions, *remapped, remappedRegions, options.threads,
+               options.interrupter ? *options.interrupter : Interrupter::never());
     childMap.reset();
     auto map = std::make_unique<ScratchFile>(options.scratchPath("map"), mapRegions.back());
     out.levelFiles[size_t(l)] = options.levelPath(g);

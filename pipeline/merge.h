@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "core/interrupter.h"
 #include "formats/svdag.h"
 #include "pipeline/tiling.h"
 
@@ -47,6 +48,8 @@ struct MergeOptions {
   // Pass B's buffers, every tile's read and map buffers together
   // (MemoryPlan::mergeBuffers); the output does not depend on it.
   uint64_t bufferBytes = uint64_t{16} << 20;
+  // Checked at each level and each tile of pass A (Error Cancelled); none: never.
+  const Interrupter* interrupter = nullptr;
 };
 
 MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options);

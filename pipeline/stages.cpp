@@ -96,6 +96,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
       uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20);
   checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
   checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
+  c.interrupter.check("before the partition");
   c.progress.beginStage("partition", report.triangles, "triangles");
   TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.memory.partitionBuffer);
   std::vector<Triangle> batch;
@@ -109,6 +110,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
       c.progress.advance(batch.size());
       c.progress.addTriangles(batch.size());
       crashPoint("partition-batch");
+      c.interrupter.check("while partitioning " + input->path());
     }
   }
   const PartitionSummary summary = partitioner.finish();
@@ -221,6 +223,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   };
   checkLimits("before building the tiles");
   checkFreeSpace(c.work.root(), largestTileBytes, "building the tiles");
+  c.interrupter.check("before the tiles");
   c.progress.beginStage("tiles", tiles.size(), "tiles");
   c.progress.advance(reused);
   std::atomic<size_t> next{0};
@@ -239,6 +242,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
         const uint64_t tile = todo[i];
+        c.interrupter.check("before tile " + std::to_string(tile));
         {
           std::lock_guard guard(finishedLock);
           checkFreeSpace(c.work.root(), largestTileBytes, "building tile " + std::to_string(tile));
@@ -337,16 +341,19 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
   checkFreeSpace(c.work.root(), 3 * tileBytes, "before merging the tiles");
   checkDiskLimit(c.options.maxDisk, tileBytes + filesBytes({c.work.bins()}), 3 * tileBytes,
                  "before merging the tiles");
+  c.interrupter.check("before the merge");
   c.progress.beginStage("merge", uint64_t(c.grid.depth - 1), "levels");
   MergeOptions merge;
   merge.levelPath = [&](int g) { return c.work.level(g); };
   merge.scratchPath = [&](const std::string& name) { return c.work.scratch(name); };
-  merge.onLevel = [&](int) {
+  merge.onLevel = [&](int g) {
     c.progress.advance();
     crashPoint("merge-level");
+    c.interrupter.check("after merging level " + std::to_string(g));
   };
   merge.threads = c.threads;
   merge.bufferBytes = c.memory.mergeBuffers;
+  merge.interrupter = &c.interrupter;
   MergedDag merged = mergeTileDags(c.grid, tileFiles, merge);
   c.progress.advance(uint64_t(c.grid.tileLevels()));
   c.progress.endStage();
@@ -365,13 +372,18 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
   checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20),
                  "writing " + c.options.output);
+  c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
   writeSvdagLevels(
       c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
       buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
                     report.skippedTriangles, report.voxels),
       {.flushToDisk = true,
-       .afterSection = [] { crashPoint("write-section"); },
+       .afterSection =
+           [&] {
+             crashPoint("write-section");
+             c.interrupter.check("while writing " + c.options.output);
+           },
        .beforeRename =
            [&](uint64_t headerChecksum, uint64_t bytes) {
              // The command checked the output at its start; another build

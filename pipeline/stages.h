@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "core/interrupter.h"
 #include "core/world.h"
 #include "pipeline/budget.h"
 #include "formats/mesh/triangle_stream.h"  // ReadOptions
@@ -52,6 +53,8 @@ struct BuildContext {
   // A shard or a merge: the plan's journal holds the scan and the
   // partition, and the bins must be there (shards never partition).
   const Journal* planJournal = nullptr;
+  // Checked before each stage, batch, tile and merge level.
+  const Interrupter& interrupter = Interrupter::never();
 };
 
 // The grid for the scene's bounds: --depth fits it to the largest extent,

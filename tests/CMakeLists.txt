@@ -63,6 +63,8 @@ add_test(NAME serve_attack
           $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME cancel_resumes
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/limits_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume
