@@ -22,6 +22,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/workdir_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
