@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "render/shading.h"
 
 namespace svodag {
@@ -30,8 +31,7 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
   const Box box = framingBox(tracer);
   const CameraRays camera = cameraRays(scene, transform, box);
   // The primary rays, each beam's hits shaded as they come.
-  const int threads =
-      scene.threads > 0 ? scene.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(scene.threads);
   Shader shader(tracer, transform, scene, camera, box, threads, image);
   PrimaryStats primary;
   tracePrimaryRays(tracer, camera, {scene.lodPixels, scene.beams, threads}, shader, &primary);

@@ -12,6 +12,7 @@
 
 #include "core/cpu_features.h"
 #include "core/error.h"
+#include "core/parallel.h"
 #include "formats/encoding_layout.h"
 #include "render/slab.h"
 #include "render/traverse.h"
@@ -126,7 +127,7 @@ class TracingDagTree {
   static constexpr uint64_t kBlockBits = 0xffffffffu;
   explicit TracingDagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
     if (empty_) return;
-    const std::vector<std::vector<uint32_t>> slabs = detail::nodeSlabs(dag, int(std::max(1u, std::thread::hardware_concurrency())));
+    const std::vector<std::vector<uint32_t>> slabs = detail::nodeSlabs(dag, defaultThreadCount());
     // placed[l][w]: block + 1 of the node at word w of interior level l
     // (0: not placed yet). Each node is placed the first time it is
     // reached, then its children, depth first.
