@@ -20,5 +20,8 @@ add_dependencies(svodag svodag-vdb svodag-render)
 
 add_executable(svodag-serve svodag_serve.cpp)
 target_link_libraries(svodag-serve PRIVATE svodag_commands svodag::service svodag::pipeline CLI11::CLI11)
-# It runs svodag-render for previews and svodag for builds.
-add_dependencies(svodag-serve svodag-render svodag)
+include(GNUInstallDirs)
+# It runs svodag-render for previews and svodag for builds, and serves the
+# viewer's files (service/CMakeLists.txt).
+add_dependencies(svodag-serve svodag-render svodag svodag_viewer_files)
+target_compile_definitions(svodag-serve PRIVATE SVODAG_DATADIR="${CMAKE_INSTALL_DATADIR}")

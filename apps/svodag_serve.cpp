@@ -75,6 +75,9 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--preview-memory", previewMemory, "address space one preview's renderer may take beyond the DAG's bytes (default 2G)");
   app.add_option("--svodag-render", server.renderBinary, "the svodag-render binary that renders previews (default: the one beside svodag-serve)");
+  app.add_option("--web", server.webDirectory,
+                 "the browser viewer's files (default: " SVODAG_DATADIR "/svodag/web beside the folder of svodag-serve; "
+                 "without them GET / and /view/{id} answer 404)");
   app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
   CLI11_PARSE(app, argc, argv);
   try {
@@ -95,6 +98,12 @@ int main(int argc, char** argv) {
     if (runner.svodagBinary.empty()) runner.svodagBinary = svodag::siblingExecutable("svodag");
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
       throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
+    if (server.webDirectory.empty()) {
+      // Installed: PREFIX/bin/svodag-serve and PREFIX/share/svodag/web; the build tree mirrors it.
+      const std::filesystem::path web =
+          std::filesystem::path(svodag::siblingExecutable("svodag-serve")).parent_path().parent_path() / SVODAG_DATADIR / "svodag" / "web";
+      if (std::filesystem::is_directory(web, error)) server.webDirectory = web.string();
+    }
     if (server.renderBinary.empty()) server.renderBinary = svodag::siblingExecutable("svodag-render");
     if (::access(server.renderBinary.c_str(), X_OK) != 0)
       throw svodag::Error(svodag::ErrorKind::Usage, server.renderBinary + ": cannot run it (give --svodag-render)");

@@ -17,6 +17,7 @@ packages=(
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
   python3 python3-yaml python3-venv time                      # time: /usr/bin/time -v for peak memory in bench/
   python3-matplotlib                # plots of the benchmarks in docs/
+  chromium chromium-driver python3-selenium python3-pil  # tests/view_test.py: the viewer in headless Chromium (WebGL2 on SwiftShader)
 )
 
 missing=()

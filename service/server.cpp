@@ -37,6 +37,7 @@
 #include "service/http.h"
 #include "service/jobs.h"
 #include "service/paths.h"
+#include "service/viewer.h"
 
 namespace svodag::service {
 
@@ -244,6 +245,7 @@ struct Server::State {
   ServerConfig config;
   Catalog& catalog;
   JobRunner& jobs;
+  ViewerFiles viewer;
   MHD_Daemon* daemon = nullptr;
   int port = 0;
   std::mutex metricsMutex;
@@ -260,7 +262,7 @@ struct Server::State {
   bool stopping = false;
   std::thread watchdog;
 
-  State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j) {}
+  State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
 
   // --- responses ---------------------------------------------------------------
 
@@ -299,6 +301,14 @@ struct Server::State {
     // Clients see files named under the root and the inputs, as they name them.
     const std::string shown = relativeTo(relativeTo(message, config.root), config.inputs);
     return sendJson(c, req, status, Json{{"error", shown}, {"status", status}}, headers);
+  }
+
+  MHD_Result sendViewer(MHD_Connection* c, Request& req, const ViewerReply& reply) {
+    if (reply.status >= 400) return sendError(c, req, reply.status, reply.body);
+    MHD_Response* r = MHD_create_response_from_buffer(reply.body.size(), const_cast<char*>(reply.body.data()), MHD_RESPMEM_MUST_COPY);
+    MHD_add_response_header(r, "Content-Type", reply.contentType.c_str());
+    for (const auto& [name, value] : reply.headers) MHD_add_response_header(r, name.c_str(), value.c_str());
+    return send(c, req, reply.status, r, reply.body.size());
   }
 
   // --- routes ------------------------------------------------------------------
@@ -371,6 +381,11 @@ struct Server::State {
       if (suffix == "/meta") return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
       if (suffix == "/preview.png") return preview(c, req, *dag);
       return serveFile(c, req, *dag);
+    }
+    if (const auto route = ViewerFiles::routeOf(url)) {
+      req.route = *route;
+      if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      return sendViewer(c, req, viewer.answer(url, catalog));
     }
     if (url == "/v1/builds" || url == "/v1/builds/") {
       req.route = "/v1/builds";

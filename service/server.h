@@ -45,6 +45,8 @@ struct ServerConfig {
   std::string renderBinary;
   int previewTimeLimitSeconds = 60;
   uint64_t previewMemoryBytes = uint64_t{2} << 30;
+  // The browser viewer's files (service/viewer.h); "" : no viewer.
+  std::string webDirectory;
 };
 
 class Server {

@@ -1,0 +1,200 @@
+#version 300 es
+// One primary ray per pixel through the DAG's levels in uNodes, the walk of
+// render/traverse.h (RayWalk) in 32-bit arithmetic: a stack of the nodes on
+// the path, children front to back, an empty child crossed in one step,
+// planes met at one time t(k) = (k - o) / |d| wherever they are used, ties
+// crossed one axis at a time, the walk in a grid mirrored so that no
+// direction is negative. It stops at the first set cube that is a voxel, no
+// wider than the cone uConeSlope * t (level of detail), or whose level is not
+// loaded yet (so the picture is whole at every stage of the stream). The
+// hit is shaded as `svodag render` shades it (render/render.cpp, Lambert).
+precision highp float;
+precision highp int;
+precision highp usampler2D;
+
+const int kMaxDepth = 21;
+const int kMaxSteps = 4096;
+const float kFar = 3.0e38;  // the time of planes the ray never meets
+
+// Every loaded level's 32-bit words, level l from word uLevelBase[l], the
+// texture's rows 2^uRowShift words wide; a leaf is two words, low first.
+uniform usampler2D uNodes;
+uniform int uRowShift;
+uniform int uLevelBase[kMaxDepth];
+uniform int uDepth;   // the grid is 2^uDepth voxels a side; levels 0 .. uDepth-2
+uniform int uLoaded;  // levels 0 .. uLoaded-1 are in uNodes
+// The camera in voxel space (render.h, CameraRays).
+uniform vec3 uEye, uForward, uRight, uUp;
+uniform float uTanHalfFov, uAspect;
+uniform vec2 uSize;
+uniform float uConeSlope;  // 0: every ray down to its voxel
+uniform vec3 uLight;       // unit, towards the light
+
+out vec4 outColour;
+
+uint wordAt(int index) {
+  int rowMask = (1 << uRowShift) - 1;
+  return texelFetch(uNodes, ivec2(index & rowMask, index >> uRowShift), 0).r;
+}
+
+// GLSL ES 3.00 has no bitCount or findMSB.
+int bitCount8(uint x) {
+  x = x - ((x >> 1) & 0x55u);
+  x = (x & 0x33u) + ((x >> 2) & 0x33u);
+  return int((x + (x >> 4)) & 0x0fu);
+}
+int highestBit(int x) {  // x > 0; the steps are as many as the result, mostly few
+  int b = 0;
+  while ((x >> (b + 1)) != 0) ++b;
+  return b;
+}
+
+// The 8-bit mask of the non-zero bytes of a brick (two words).
+uint nonZeroBytes(uint lo, uint hi) {
+  uint m = 0u;
+  for (int k = 0; k < 4; ++k) {
+    if (((lo >> (8 * k)) & 0xffu) != 0u) m |= 1u << k;
+    if (((hi >> (8 * k)) & 0xffu) != 0u) m |= 1u << (k + 4);
+  }
+  return m;
+}
+
+// Walk state, as RayWalk's: the mirrored corner c of the cube the walk is
+// in, 2^shift wide, and the stack of the nodes above it.
+int stackRef[kMaxDepth];  // interior nodes: the word of their header
+uint stackMask[kMaxDepth];
+uint brickLo, brickHi;  // the brick on the path (its node is stackMask[1])
+ivec3 c;
+int shift;
+float t;
+int axis;
+bool starting;
+vec3 base, speedInv;
+ivec3 fixedCell;
+int flip;
+
+float planeTime(int a, int k) { return (float(k) - base[a]) * speedInv[a]; }
+
+void pickChild() {
+  int width = 1 << shift;
+  for (int a = 0; a < 3; ++a) {
+    float m = planeTime(a, c[a] + width);
+    bool upper = m < t || (starting && m == t) || ((fixedCell[a] >> shift) & 1) != 0;
+    if (upper) c[a] += width;
+  }
+}
+
+// Enters the child `octant` (real, not mirrored) of the node at stack[shift].
+void descend(int octant) {
+  int level = uDepth - 1 - shift;
+  uint mask = stackMask[shift];
+  if (shift == 1) {  // the brick's 2x2x2 groups: a byte each
+    uint word = octant < 4 ? brickLo : brickHi;
+    stackMask[0] = (word >> (8 * (octant & 3))) & 0xffu;
+  } else {
+    int at = stackRef[shift] + 1 + bitCount8(mask & ((1u << octant) - 1u));
+    int ref = int(wordAt(at));
+    if (level + 1 < uDepth - 2) {
+      int child = uLevelBase[level + 1] + ref;
+      stackRef[shift - 1] = child;
+      stackMask[shift - 1] = wordAt(child) & 0xffu;
+    } else {
+      int leaf = uLevelBase[uDepth - 2] + 2 * ref;
+      brickLo = wordAt(leaf);
+      brickHi = wordAt(leaf + 1);
+      stackMask[shift - 1] = nonZeroBytes(brickLo, brickHi);
+    }
+  }
+  shift -= 1;
+  pickChild();
+}
+
+void main() {
+  // The ray through the pixel's centre, as CameraRays::direction: x right,
+  // y down from the top row.
+  float px = gl_FragCoord.x, py = uSize.y - gl_FragCoord.y;
+  float u = (2.0 * px / uSize.x - 1.0) * uTanHalfFov * uAspect;
+  float v = (1.0 - 2.0 * py / uSize.y) * uTanHalfFov;
+  vec3 d = normalize(uForward + uRight * u + uUp * v);
+  vec3 background = vec3(0.11, 0.118, 0.141);
+  outColour = vec4(background, 1.0);
+
+  int gridSize = 1 << uDepth;
+  flip = 0;
+  bool moving[3];
+  vec3 mo;
+  t = 0.0;
+  axis = -1;
+  float tExit = kFar;
+  for (int a = 0; a < 3; ++a) {
+    moving[a] = abs(d[a]) >= 1.17549435e-38;
+    mo[a] = uEye[a];
+    if (moving[a] && d[a] < 0.0) {
+      flip |= 1 << a;
+      mo[a] = float(gridSize) - uEye[a];
+    }
+    base[a] = moving[a] ? mo[a] : -kFar;
+    speedInv[a] = moving[a] ? 1.0 / abs(d[a]) : 1.0;
+    fixedCell[a] = moving[a] ? 0 : int(floor(mo[a]));
+    if (!moving[a]) {
+      if (!(mo[a] >= 0.0 && mo[a] < float(gridSize))) return;
+      continue;
+    }
+    // Into the grid: the ray starts where it enters it.
+    float t0 = (0.0 - mo[a]) * speedInv[a], t1 = (float(gridSize) - mo[a]) * speedInv[a];
+    if (t0 > t) {
+      t = t0;
+      axis = a;
+    }
+    tExit = min(tExit, t1);
+  }
+  if (!(t <= tExit) || uLoaded < 1) return;
+
+  c = ivec3(0);
+  shift = uDepth - 1;
+  starting = true;
+  stackRef[shift] = uLevelBase[0];
+  stackMask[shift] = wordAt(uLevelBase[0]) & 0xffu;
+  pickChild();
+
+  bool hit = false;
+  for (int step = 0; step < kMaxSteps; ++step) {
+    int width = 1 << shift;
+    int octant = (((c.x >> shift) & 1) | (((c.y >> shift) & 1) << 1) | (((c.z >> shift) & 1) << 2)) ^ flip;
+    if (((stackMask[shift] >> octant) & 1u) != 0u) {
+      int childLevel = uDepth - shift;  // the DAG level the child's data would be in
+      if (shift == 0 || float(width) <= uConeSlope * t || (childLevel >= uLoaded && childLevel <= uDepth - 2)) {
+        hit = true;
+        break;
+      }
+      descend(octant);
+      continue;
+    }
+    // Past the empty cube, through the exit plane met first (ties: the
+    // lowest axis first).
+    float e0 = planeTime(0, c.x + width), e1 = planeTime(1, c.y + width), e2 = planeTime(2, c.z + width);
+    float tNearXY = min(e0, e1);
+    float tNext = min(tNearXY, e2);
+    if (!(tNext < kFar)) break;
+    bool onZ = e2 < tNearXY, onY = e1 < e0 && !onZ, onX = !onZ && !onY;
+    ivec3 n = c + ivec3(onX ? width : 0, onY ? width : 0, onZ ? width : 0);
+    if (((n.x | n.y | n.z) >> uDepth) != 0) break;
+    t = max(t, tNext);
+    axis = onZ ? 2 : (onY ? 1 : 0);
+    starting = false;
+    // The node whose mid-plane that is: the highest bit that changed.
+    int up = highestBit((c.x ^ n.x) | (c.y ^ n.y) | (c.z ^ n.z));
+    shift = up;
+    c = n & ivec3(~((1 << up) - 1));
+  }
+  if (!hit) return;
+
+  // The face the ray entered its cube through (render.cpp's Shader).
+  int a = axis < 0 ? 0 : axis;
+  vec3 normal = vec3(0.0);
+  if (axis >= 0) normal[a] = ((flip >> a) & 1) != 0 ? 1.0 : -1.0;
+  else normal[a] = d[a] > 0.0 ? -1.0 : 1.0;
+  float direct = max(0.0, dot(normal, uLight));
+  float shade = 0.22 + 0.78 * direct;
+  outColour = vec4(clamp(vec3(0.86, 0.80, 0.70) * shade, 0.0, 1.0), 1.0);
+}

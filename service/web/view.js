@@ -1,0 +1,277 @@
+// GET /view/{id}: the DAG streamed root level first and traced on the GPU
+// as each level arrives. Options in the query string: lod (pixels a cube may
+// span before a ray stops at it; default 1, 0: every ray to its voxel),
+// budget (MB of GPU memory for the levels; default 1024), width and height
+// (the canvas in pixels; default: the window), timing=1 (frame times, at
+// the cost of waiting for the GPU after each frame). The camera is in the
+// fragment (camera.js). window.viewerState says how far it is, for people
+// and for the tests (tests/view_test.py).
+
+import { planOf, coarseBox } from './svdag.js';
+import { fetchRange } from './stream.js';
+import { OrbitCamera } from './camera.js';
+import { Tracer } from './tracer.js';
+
+const query = new URLSearchParams(location.search);
+const number = (key, fallback) => {
+  const x = Number(query.get(key));
+  return query.has(key) && Number.isFinite(x) && x >= 0 ? x : fallback;
+};
+const options = {
+  lod: number('lod', 1),
+  budgetBytes: number('budget', 1024) * 2 ** 20,
+  width: Math.floor(number('width', 0)),
+  height: Math.floor(number('height', 0)),
+  timing: query.get('timing') === '1',
+};
+const id = decodeURIComponent(location.pathname.replace(/^\/view\//, ''));
+const dagUrl = `/v1/dags/${encodeURIComponent(id)}`;
+const light = (() => {
+  const l = [0.3, 1, 0.5], n = Math.hypot(...l);
+  return l.map((x) => x / n);
+})();
+
+const state = {
+  id,
+  levelCount: 0,      // levels in the file
+  levelsPlanned: 0,   // levels the budget admits
+  levelsLoaded: 0,
+  bytesPlanned: 0,
+  bytesLoaded: 0,     // level bytes received
+  budgetStop: null,   // why the stream stops short of the last level
+  frames: [],         // {levels, bytes, ms}: every picture drawn (ms with timing=1)
+  done: false,
+  error: null,
+};
+window.viewerState = state;
+
+const canvas = document.getElementById('view');
+const title = document.getElementById('title');
+const bar = document.getElementById('progress');
+const status = document.getElementById('status');
+const camera = new OrbitCamera();
+let tracer = null, plan = null, cameraSet = false, drawPending = false;
+
+function megabytes(n) {
+  return `${(n / 2 ** 20).toFixed(n < 2 ** 20 ? 2 : 1)} MB`;
+}
+
+function showProgress() {
+  bar.max = Math.max(1, state.bytesPlanned);
+  bar.value = state.bytesLoaded;
+  let text = `level ${state.levelsLoaded} of ${state.levelCount} · ${megabytes(state.bytesLoaded)} of ${megabytes(state.bytesPlanned)}`;
+  if (state.budgetStop) text += ` · ${state.budgetStop}`;
+  if (state.error) text = state.error;
+  status.textContent = text;
+}
+
+function requestDraw() {
+  if (drawPending || !tracer || !cameraSet) return;
+  drawPending = true;
+  requestAnimationFrame(draw);
+}
+
+function draw() {
+  drawPending = false;
+  const started = performance.now();
+  const rays = camera.rays(plan, canvas.width, canvas.height);
+  const coneSlope = (options.lod * 2 * rays.tanHalfFov) / canvas.height;
+  tracer.draw(rays, coneSlope, light);
+  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, ms: null };
+  if (options.timing) {
+    tracer.finish();
+    frame.ms = performance.now() - started;
+  }
+  if (state.frames.length >= 1000) state.frames.splice(1, 1);  // the first and the latest
+  state.frames.push(frame);
+}
+
+function cameraMoved() {
+  history.replaceState(null, '', location.pathname + location.search + camera.fragment());
+  requestDraw();
+}
+
+function sizeCanvas() {
+  const ratio = window.devicePixelRatio || 1;
+  if (options.width > 0 && options.height > 0) {
+    canvas.width = options.width;
+    canvas.height = options.height;
+    canvas.style.width = `${options.width / ratio}px`;
+    canvas.style.height = `${options.height / ratio}px`;
+  } else {
+    canvas.width = Math.max(1, Math.round(canvas.clientWidth * ratio));
+    canvas.height = Math.max(1, Math.round(canvas.clientHeight * ratio));
+  }
+  requestDraw();
+}
+
+// --- mouse, touch and keys ----------------------------------------------------
+
+const pointers = new Map();  // pointerId -> {x, y}
+let pinch = null;            // {distance, x, y} of two pointers
+
+canvas.addEventListener('pointerdown', (e) => {
+  canvas.setPointerCapture(e.pointerId);
+  pointers.set(e.pointerId, { x: e.clientX, y: e.clientY, pan: e.button === 2 || e.shiftKey || e.ctrlKey });
+  pinch = null;
+});
+canvas.addEventListener('pointermove', (e) => {
+  const p = pointers.get(e.pointerId);
+  if (!p) return;
+  const dx = e.clientX - p.x, dy = e.clientY - p.y;
+  if (pointers.size === 1) {
+    if (p.pan) camera.pan(-dx / canvas.clientHeight, dy / canvas.clientHeight);
+    else camera.orbit(dx * 0.4, dy * 0.4);
+  } else if (pointers.size === 2) {
+    p.x = e.clientX, p.y = e.clientY;
+    const [a, b] = [...pointers.values()];
+    const now = { distance: Math.hypot(a.x - b.x, a.y - b.y), x: (a.x + b.x) / 2, y: (a.y + b.y) / 2 };
+    if (pinch) {
+      if (now.distance > 0 && pinch.distance > 0) camera.zoom(pinch.distance / now.distance);
+      camera.pan(-(now.x - pinch.x) / canvas.clientHeight, (now.y - pinch.y) / canvas.clientHeight);
+    }
+    pinch = now;
+  }
+  p.x = e.clientX, p.y = e.clientY;
+  cameraMoved();
+});
+const release = (e) => {
+  pointers.delete(e.pointerId);
+  pinch = null;
+};
+canvas.addEventListener('pointerup', release);
+canvas.addEventListener('pointercancel', release);
+canvas.addEventListener('contextmenu', (e) => e.preventDefault());
+canvas.addEventListener(
+  'wheel',
+  (e) => {
+    e.preventDefault();
+    camera.zoom(Math.exp(e.deltaY * 0.001));
+    cameraMoved();
+  },
+  { passive: false },
+);
+window.addEventListener('keydown', (e) => {
+  const step = 5, panStep = 0.05;
+  const moves = {
+    ArrowLeft: () => (e.shiftKey ? camera.pan(panStep, 0) : camera.orbit(-step, 0)),
+    ArrowRight: () => (e.shiftKey ? camera.pan(-panStep, 0) : camera.orbit(step, 0)),
+    ArrowUp: () => (e.shiftKey ? camera.pan(0, -panStep) : camera.orbit(0, step)),
+    ArrowDown: () => (e.shiftKey ? camera.pan(0, panStep) : camera.orbit(0, -step)),
+    '+': () => camera.zoom(1 / 1.1),
+    '=': () => camera.zoom(1 / 1.1),
+    '-': () => camera.zoom(1.1),
+    f: () => fitCamera(),
+  };
+  const move = moves[e.key];
+  if (!move || !plan) return;
+  e.preventDefault();
+  move();
+  cameraMoved();
+});
+window.addEventListener('hashchange', () => {
+  if (camera.readFragment(location.hash)) requestDraw();
+});
+
+document.getElementById('save').addEventListener('click', () => {
+  canvas.toBlob((blob) => {
+    const link = document.createElement('a');
+    link.href = URL.createObjectURL(blob);
+    link.download = `${id}.png`;
+    link.click();
+    setTimeout(() => URL.revokeObjectURL(link.href), 10000);
+  }, 'image/png');
+});
+document.getElementById('fit').addEventListener('click', () => {
+  if (!plan) return;
+  fitCamera();
+  cameraMoved();
+});
+
+// --- the stream -----------------------------------------------------------------
+
+let coarseWords = [];  // the first interior levels' words, for the fit camera
+let fitLevel = 0;      // the deepest of them
+
+function fitCamera() {
+  camera.fit(plan, coarseBox(plan, coarseWords, fitLevel));
+  cameraSet = true;
+}
+
+async function text(url) {
+  const response = await fetch(url, { credentials: 'omit', referrerPolicy: 'no-referrer' });
+  if (!response.ok) {
+    let message = `${url}: ${response.status}`;
+    try {
+      message = (await response.json()).error || message;
+    } catch (ignored) {
+      // not JSON: the status says it
+    }
+    throw new Error(message);
+  }
+  return response.text();
+}
+
+async function start() {
+  title.textContent = id;
+  document.title = `${id} · svodag`;
+  const [vertex, fragment, metaText] = await Promise.all([
+    text('/web/fullscreen.vert.glsl'),
+    text('/web/trace.frag.glsl'),
+    text(`${dagUrl}/meta`),
+  ]);
+  plan = planOf(JSON.parse(metaText));
+  tracer = new Tracer(canvas, { vertex, fragment });
+  sizeCanvas();
+  window.addEventListener('resize', sizeCanvas);
+
+  // The deepest level whose levels, with every one above it, fit the budget.
+  const budget = Math.min(options.budgetBytes, tracer.capacityBytes());
+  state.levelCount = plan.levels.length;
+  let n = 0;
+  while (n < plan.levels.length && Tracer.bytesOf(plan.levels, n + 1, tracer.rowShift) <= budget) ++n;
+  if (n === 0) throw new Error(`not even the root level fits in ${megabytes(budget)} of GPU memory`);
+  if (n < plan.levels.length) {
+    const need = Tracer.bytesOf(plan.levels, n + 1, tracer.rowShift);
+    const limit = options.budgetBytes <= tracer.capacityBytes() ? 'the budget (?budget=MB)' : 'the largest texture of this GPU';
+    state.budgetStop = `stopped at level ${n} of ${plan.levels.length}: level ${n + 1} would need ${megabytes(need)}, over ${megabytes(budget)}, ${limit}`;
+  }
+  state.levelsPlanned = n;
+  state.bytesPlanned = plan.levels.slice(0, n).reduce((sum, s) => sum + s.bytes, 0);
+  tracer.allocate(plan, n);
+  cameraSet = camera.readFragment(location.hash);
+  fitLevel = Math.min(2, plan.depth - 3, n - 1);
+  showProgress();
+
+  for (let l = 0; l < n; ++l) {
+    const s = plan.levels[l];
+    const bytes = await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, (got) => {
+      state.bytesLoaded += got;
+      showProgress();
+    });
+    tracer.upload(l, bytes);
+    if (l <= fitLevel) coarseWords.push(new Uint32Array(bytes.buffer));
+    if (!cameraSet && l === fitLevel) {
+      fitCamera();
+      history.replaceState(null, '', location.pathname + location.search + camera.fragment());
+    }
+    state.levelsLoaded = l + 1;
+    showProgress();
+    requestDraw();
+  }
+  coarseWords = coarseWords.slice(0, fitLevel + 1);
+  state.done = true;
+  showProgress();
+}
+
+canvas.addEventListener('webglcontextlost', (e) => {
+  e.preventDefault();
+  state.error = 'the GPU context was lost: reload the page';
+  showProgress();
+});
+
+start().catch((e) => {
+  state.error = String(e.message || e);
+  showProgress();
+  console.error(`svodag viewer: ${state.error}`);
+});
