@@ -39,7 +39,7 @@ const state = {
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
   budgetStop: null,   // why the stream stops short of the last level
-  frames: [],         // {levels, bytes, ms}: every picture drawn (ms with timing=1)
+  frames: [],         // {levels, bytes, camera, ms}: the pictures drawn (ms with timing=1)
   done: false,
   error: null,
 };
@@ -77,7 +77,7 @@ function draw() {
   const rays = camera.rays(plan, canvas.width, canvas.height);
   const coneSlope = (options.lod * 2 * rays.tanHalfFov) / canvas.height;
   tracer.draw(rays, coneSlope, light);
-  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, ms: null };
+  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), ms: null };
   if (options.timing) {
     tracer.finish();
     frame.ms = performance.now() - started;

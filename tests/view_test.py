@@ -1,0 +1,228 @@
+#!/usr/bin/python3
+# The viewer page (GET /view/{id}) in Debian's headless Chromium, WebGL2 on
+# SwiftShader, driven by Selenium through a proxy that counts the DAG's
+# bytes the server sends and holds the stream once they would pass 5 % of
+# the file. Checks, against `svodag render` of the same camera:
+#   - held there, the page has drawn a whole picture of the coarse levels
+#     (every pixel the full picture hits is hit: a coarse cube holds its voxels);
+#   - released, once every level is in: >= 99 % of the pixels agree on hit or
+#     miss and >= 95 % of the pixels both hit agree on every channel within
+#     kShadeTolerance of 255;
+#   - orbited by a mouse drag, the picture is the CPU's of the orbited
+#     camera (the page's URL fragment), by the same measure, and it changed;
+#   - no message in the browser's console.
+#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR
+import http.client
+import http.server
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import urllib.parse
+
+import numpy as np
+from PIL import Image
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
+
+base, svodag, dag_file, dag_id, work = sys.argv[1:6]
+upstream = urllib.parse.urlparse(base)
+kSize = 256
+kFirstPictureShare = 0.05
+kShadeTolerance = 2  # of 255, per channel: 8-bit rounding of float32 against float64 shading
+kBackground = np.array([28, 30, 36])  # render.cpp's sky, 8-bit
+file_bytes = os.path.getsize(dag_file)
+
+
+def fail(message):
+    print(f"view_test: FAIL: {message}", file=sys.stderr)
+    sys.exit(1)
+
+
+class Counter:
+    lock = threading.Lock()
+    dag_bytes = 0  # body bytes of GET /v1/dags/{id} (ranges or whole) sent to the page
+    requests = []  # (path, range, bytes)
+    release = threading.Event()
+
+
+class Proxy(http.server.BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, *args):
+        pass
+
+    def do_GET(self):
+        self.forward("GET")
+
+    def do_HEAD(self):
+        self.forward("HEAD")
+
+    def forward(self, method):
+        is_dag = urllib.parse.urlparse(self.path).path == f"/v1/dags/{dag_id}"
+        wanted = self.headers.get("Range", "")
+        if is_dag and not Counter.release.is_set():
+            m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
+            length = int(m.group(2)) - int(m.group(1)) + 1 if m else file_bytes
+            with Counter.lock:
+                over = Counter.dag_bytes + length > kFirstPictureShare * file_bytes
+            if over:
+                Counter.release.wait()
+        headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection", "keep-alive")}
+        connection = http.client.HTTPConnection(upstream.hostname, upstream.port, timeout=60)
+        connection.request(method, self.path, headers=headers)
+        response = connection.getresponse()
+        body = response.read()
+        connection.close()
+        if is_dag:
+            with Counter.lock:
+                Counter.dag_bytes += len(body)
+                Counter.requests.append((self.path, wanted, len(body)))
+        self.send_response_only(response.status)
+        for k, v in response.getheaders():
+            if k.lower() not in ("connection", "keep-alive", "transfer-encoding", "content-length"):
+                self.send_header(k, v)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        if method != "HEAD":
+            self.wfile.write(body)
+
+
+proxy = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Proxy)
+proxy.daemon_threads = True
+threading.Thread(target=proxy.serve_forever, daemon=True).start()
+page_base = f"http://127.0.0.1:{proxy.server_address[1]}"
+
+options = webdriver.ChromeOptions()
+options.binary_location = "/usr/bin/chromium"
+for a in ["--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
+          "--window-size=600,500", "--force-device-scale-factor=1", f"--user-data-dir={work}/chromium"]:
+    options.add_argument(a)
+options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+
+
+def state():
+    return driver.execute_script("return window.viewerState || null")
+
+
+def wait_for(what, predicate, seconds=120):
+    # Bounded only against a hang: each condition follows from what the page was given.
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        s = state()
+        if s and s.get("error"):
+            fail(f"the page says: {s['error']}")
+        if s and predicate(s):
+            return s
+        time.sleep(0.05)
+    fail(f"the page never got to {what}: {json.dumps(state())[:600]}")
+
+
+def canvas():
+    # The canvas as the page drew it (preserveDrawingBuffer), read through a 2D canvas.
+    data = driver.execute_script(
+        "const c = document.getElementById('view'); const t = document.createElement('canvas');"
+        "t.width = c.width; t.height = c.height; const g = t.getContext('2d'); g.drawImage(c, 0, 0);"
+        "return Array.from(g.getImageData(0, 0, c.width, c.height).data);")
+    return np.array(data, dtype=np.int64).reshape(kSize, kSize, 4)[:, :, :3]
+
+
+def camera_of(fragment):
+    values = dict(urllib.parse.parse_qsl(fragment.lstrip("#")))
+    return {k: float(values[k]) for k in ("az", "el", "dist", "tx", "ty", "tz", "fov")}
+
+
+def cpu_picture(camera, name):
+    # camera.js's orbit camera as a scene's position, target and up.
+    az, el = math.radians(camera["az"]), math.radians(camera["el"])
+    target = [camera["tx"], camera["ty"], camera["tz"]]
+    to_camera = [math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)]
+    position = [t + c * camera["dist"] for t, c in zip(target, to_camera)]
+    scene = {"dag": os.path.abspath(dag_file), "width": kSize, "height": kSize, "lod": 1,
+             "camera": {"position": position, "target": target, "up": [0, 1, 0], "fov": camera["fov"]}}
+    with open(f"{work}/{name}.json", "w") as f:
+        json.dump(scene, f)
+    subprocess.run([svodag, "render", f"{work}/{name}.json", "-o", f"{work}/{name}.png"], check=True, capture_output=True)
+    return np.asarray(Image.open(f"{work}/{name}.png").convert("RGB")).astype(np.int64)
+
+
+def hits(picture):
+    return np.abs(picture - kBackground).sum(axis=2) > 0
+
+
+def compare(gpu, cpu, what):
+    hit_gpu, hit_cpu = hits(gpu), hits(cpu)
+    hit_agree = float((hit_gpu == hit_cpu).mean())
+    both = hit_gpu & hit_cpu
+    shade_agree = float((np.abs(gpu - cpu).max(axis=2)[both] <= kShadeTolerance).mean()) if both.any() else 0.0
+    print(f"view_test: {what}: {hit_cpu.mean() * 100:.1f} % of the pixels hit; hit or miss agree on {hit_agree * 100:.2f} %, "
+          f"shade within {kShadeTolerance}/255 on {shade_agree * 100:.2f} %")
+    if hit_cpu.mean() < 0.05:
+        fail(f"{what}: the CPU picture shows almost nothing; the camera is wrong")
+    if hit_agree < 0.99:
+        fail(f"{what}: hit or miss agree on {hit_agree * 100:.2f} % of the pixels, not 99 %")
+    if shade_agree < 0.95:
+        fail(f"{what}: shade agrees on {shade_agree * 100:.2f} % of the pixels, not 95 %")
+
+
+try:
+    # A camera of its own, not the fit one: the test does not depend on how the page frames.
+    meta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{dag_id}/meta"], check=True, capture_output=True).stdout)
+    header = meta["header"]
+    centre = [o + header["voxel_size"] * (2 ** header["depth"]) / 2 for o in header["origin"]]
+    start = {"az": 30, "el": 15, "dist": 2.2 * header["voxel_size"] * 2 ** header["depth"],
+             "tx": centre[0], "ty": centre[1], "tz": centre[2], "fov": 30}
+    fragment = "#" + "&".join(f"{k}={v!r}" for k, v in start.items())
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}{fragment}")
+
+    # Held: the first picture, from at most 5 % of the file.
+    first = wait_for("a first picture", lambda s: len(s["frames"]) > 0 and s["levelsLoaded"] == s["frames"][-1]["levels"])
+    coarse = canvas()
+    levels, count = first["frames"][-1]["levels"], first["levelCount"]
+    with Counter.lock:
+        sent = Counter.dag_bytes
+    print(f"view_test: first picture from {levels} of {count} levels, {sent} of {file_bytes} bytes "
+          f"({100 * sent / file_bytes:.2f} %) sent by the server")
+    if sent > kFirstPictureShare * file_bytes:
+        fail(f"the first picture came after {sent} bytes, over 5 % of {file_bytes}")
+    if levels >= count:
+        fail("the stream was not held before its last level: the test proves nothing")
+
+    Counter.release.set()
+    done = wait_for("every level", lambda s: s["done"] and s["frames"][-1]["levels"] == s["levelCount"])
+    if done["budgetStop"]:
+        fail(f"the default budget stopped the stream: {done['budgetStop']}")
+    full = canvas()
+    cpu = cpu_picture(start, "cpu")
+    compare(full, cpu, "every level")
+    covered = float(hits(coarse)[hits(cpu)].mean())
+    print(f"view_test: the first picture covers {covered * 100:.2f} % of the full picture's hits")
+    if covered < 0.99:
+        fail(f"the first picture covers only {covered * 100:.2f} % of what the full one hits: not a whole picture")
+
+    # Orbit with the mouse: the page's URL then holds the camera it draws.
+    view = driver.find_element("id", "view")
+    ActionChains(driver).move_to_element(view).click_and_hold().move_by_offset(60, 20).release().perform()
+    orbited = wait_for("the orbited picture", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                       and s["frames"][-1]["camera"] != fragment)
+    moved = camera_of(orbited["frames"][-1]["camera"])
+    if abs(moved["az"] - start["az"]) < 1:
+        fail(f"the drag did not orbit: {moved}")
+    after = canvas()
+    compare(after, cpu_picture(moved, "orbited"), f"orbited to azimuth {moved['az']:.1f}, elevation {moved['el']:.1f}")
+    changed = float((hits(after) != hits(full)).mean())
+    if changed < 0.01:
+        fail(f"orbiting changed only {changed * 100:.2f} % of the pixels")
+
+    messages = driver.get_log("browser")
+    if messages:
+        fail("the browser's console says: " + "; ".join(m["message"] for m in messages))
+    print(f"view_test: ok ({len(Counter.requests)} requests for the DAG's bytes)")
+finally:
+    driver.quit()

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# The browser viewer of svodag-serve (service/viewer.h, service/web):
+# its routes, headers and file rules with curl, then the page itself in
+# headless Chromium (tests/view_test.py). Skipped (77) without Debian's
+# chromium, chromium-driver and python3-selenium (deploy/install-deps.sh).
+#   tests/view_test.sh SVODAG SVODAG_SERVE MESH
+set -euo pipefail
+svodag=$1
+serve=$2
+mesh=$3
+name=view_test
+here=$(cd "$(dirname "$0")" && pwd)
+for need in /usr/bin/chromium /usr/bin/chromedriver; do
+  [ -x "$need" ] || { echo "view_test: skipped: no $need (bash deploy/install-deps.sh installs it)" >&2; exit 77; }
+done
+/usr/bin/python3 -c "import selenium, PIL, numpy" 2>/dev/null ||
+  { echo "view_test: skipped: no python3-selenium, python3-pil or numpy (bash deploy/install-deps.sh)" >&2; exit 77; }
+source "$here/serve_lib.sh"
+
+mkdir -p "$work/root"
+"$svodag" build "$mesh" -o "$work/root/bunny.svdag" --depth 9 --threads 2 >/dev/null 2>&1 || fail "cannot build the bunny"
+
+# The viewer's files from beside the binary (the build tree's share/svodag/web).
+start_server --root "$work/root"
+expect 200 GET /
+[[ "$(header Content-Type)" == "text/html; charset=utf-8" ]] || fail "/: Content-Type $(header Content-Type)"
+csp=$(header Content-Security-Policy)
+[[ "$csp" == *"default-src 'none'"* && "$csp" == *"script-src 'self'"* && "$csp" != *unsafe* ]] || fail "/: Content-Security-Policy \"$csp\""
+expect 200 GET /view/bunny
+[ -n "$(header Content-Security-Policy)" ] || fail "/view/bunny: no Content-Security-Policy"
+grep -q 'src="/web/view.js"' "$work/body" || fail "/view/bunny: not the viewer page"
+expect 200 GET /web/view.js
+[[ "$(header Content-Type)" == "text/javascript; charset=utf-8" && "$(header X-Content-Type-Options)" == nosniff ]] ||
+  fail "/web/view.js: Content-Type $(header Content-Type)"
+expect 200 GET /web/trace.frag.glsl
+[[ "$(header Content-Type)" == "text/plain; charset=utf-8" ]] || fail "/web/trace.frag.glsl: Content-Type $(header Content-Type)"
+# Nothing in the scripts evaluates a string as code.
+grep -nE '\beval\(|new Function|set(Timeout|Interval)\( *["'\''`]|innerHTML' "$work/body" && fail "the page evaluates strings"
+for f in "$here"/../service/web/*.js; do
+  grep -nE '\beval\(|new Function|set(Timeout|Interval)\( *["'\''`]|innerHTML|document\.cookie|localStorage' "$f" &&
+    fail "$(basename "$f") evaluates strings as code or keeps state"
+done
+expect 404 GET /view/nothing
+expect 400 GET /view/.hidden
+expect 405 POST /view/bunny
+expect 405 DELETE /
+# The other requests that look for files outside: a second server on a copy
+# of the files with a symlink, a FIFO, a folder and a file of an unknown kind in it.
+stop_server
+cp -r "$(dirname "$serve")/../share/svodag/web" "$work/web"
+ln -s /etc/passwd "$work/web/passwd.js"
+mkfifo "$work/web/fifo.js"
+mkdir "$work/web/folder.js"
+echo secret >"$work/web/secret.txt"
+echo 'x' >"$work/secret.js"
+start_server --root "$work/root" --web "$work/web"
+for path in /web/passwd.js /web/fifo.js /web/folder.js /web/secret.txt /web/../secret.js /web/%2e%2e/secret.js \
+  /web/..%2fsecret.js /web/.%2e/secret.js /web/%2fetc%2fpasswd /web/ /web/view.js%00.html /web/View.js /view/../web/view.js; do
+  got=$(code GET "$path" --path-as-is)
+  [ "$got" = 404 ] || [ "$got" = 400 ] || fail "GET $path: $got, expected 404"
+  ! grep -q 'root:\|secret\|^x$' "$work/body" || fail "GET $path served a file from outside"
+done
+expect 200 GET /web/view.js
+
+/usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" || fail "the page (above)"
+stop_server
+echo "view_test: ok"
