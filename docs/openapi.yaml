@@ -94,6 +94,66 @@ components:
       required: true
       schema: {type: string, pattern: '^[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}$'}
 paths:
+  /:
+    get:
+      summary: the viewer's index page, the DAGs with their previews, each linking to its view (HTML)
+      description: |
+        Served from the viewer's files (--web, default share/svodag/web beside
+        the folder of svodag-serve), with Content-Security-Policy (no inline
+        or evaluated script; requests only to this server), Referrer-Policy
+        no-referrer and X-Content-Type-Options nosniff. HEAD gives the headers.
+      responses:
+        '200': {description: the page, content: {text/html: {schema: {type: string}}}}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
+  /view/{id}:
+    parameters: [{$ref: '#/components/parameters/DagId'}]
+    get:
+      summary: the viewer of one DAG (HTML; docs/viewing.md)
+      description: |
+        The page streams the DAG root level first with Range requests and
+        traces it in WebGL2. Query (read by the page, not the server): lod,
+        budget (MB), width, height, timing; the camera is in the fragment.
+        Headers as for /. 404 when there is no such DAG or no viewer files.
+      responses:
+        '200': {description: the page, content: {text/html: {schema: {type: string}}}}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
+  /web/{name}:
+    parameters:
+      - name: name
+        in: path
+        required: true
+        schema: {type: string, pattern: '^[a-z0-9_-][a-z0-9_.-]{0,63}$'}
+    get:
+      summary: a file of the viewer (script, shader, style sheet)
+      description: |
+        One name of a-z 0-9 _ . - (no "..", not starting with "."), ending in
+        .html, .js, .css, .glsl, .png or .svg, a regular file of at most 4 MiB
+        in the viewer's folder reached by no symlink; anything else is 404.
+        Content-Type by the extension (text/javascript for .js, text/plain
+        for .glsl), X-Content-Type-Options nosniff, Cache-Control no-cache.
+      responses:
+        '200':
+          description: the file
+          content:
+            text/javascript: {schema: {type: string}}
+            text/plain: {schema: {type: string}}
+            text/css: {schema: {type: string}}
+            text/html: {schema: {type: string}}
+            image/png: {}
+            image/svg+xml: {}
+        '404': {$ref: '#/components/responses/NotFound'}
+        '400': {$ref: '#/components/responses/BadRequest'}
+        '431': {$ref: '#/components/responses/HeadersTooLarge'}
+        '500': {$ref: '#/components/responses/ServerError'}
+        '501': {$ref: '#/components/responses/NotImplemented'}
   /healthz:
     get:
       summary: liveness and readiness

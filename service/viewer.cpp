@@ -98,11 +98,13 @@ ViewerReply ViewerFiles::answer(const std::string& url, Catalog& catalog) const 
 
 ViewerReply ViewerFiles::file(const std::string& name) const {
   const char* type = contentTypeOf(name);
-  if (!type) return failure(404, "no such resource");
+  if (!type)
+    return failure(
+        404, "not a viewer file's name (a-z 0-9 _ . -, ending .html .js .css .glsl .png or .svg)");
   if (directoryFd_ < 0) return failure(404, "the viewer is not installed with this server (--web)");
   // Non-blocking: a FIFO put in the folder holds nothing.
   const int fd = openBeneath(directoryFd_, name, O_RDONLY | O_NONBLOCK);
-  if (fd < 0) return failure(404, "no such resource");
+  if (fd < 0) return failure(404, "no viewer file " + name);
   struct stat st;
   std::string body;
   const bool regular = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size <= kMaxFileBytes;
@@ -118,7 +120,7 @@ ViewerReply ViewerFiles::file(const std::string& name) const {
     body.resize(got);
   }
   ::close(fd);
-  if (!regular) return failure(404, "no such resource");
+  if (!regular) return failure(404, "no viewer file " + name);
   ViewerReply reply{200,
                     type,
                     std::move(body),
