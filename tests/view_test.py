@@ -3,13 +3,16 @@
 # SwiftShader, driven by Selenium through a proxy that counts the DAG's
 # bytes the server sends and holds the stream once they would pass 5 % of
 # the file. Checks, against `svodag render` of the same camera:
-#   - held there, the page has drawn a whole picture of the coarse levels
+#   - held there, the page has drawn a whole picture of the levels it got
 #     (every pixel the full picture hits is hit: a coarse cube holds its voxels);
 #   - released, once every level is in: >= 99 % of the pixels agree on hit or
 #     miss and >= 95 % of the pixels both hit agree on every channel within
 #     kShadeTolerance of 255;
 #   - orbited by a mouse drag, the picture is the CPU's of the orbited
 #     camera (the page's URL fragment), by the same measure, and it changed;
+#   - the save button saves the picture drawn;
+#   - a GPU memory budget below the file stops the stream at the deepest
+#     level that fits, the page says so, and its picture is whole;
 #   - no message in the browser's console.
 #   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR
 import http.client
@@ -48,6 +51,7 @@ class Counter:
     lock = threading.Lock()
     dag_bytes = 0  # body bytes of GET /v1/dags/{id} (ranges or whole) sent to the page
     requests = []  # (path, range, bytes)
+    holding = False  # a request for the DAG's bytes waits for `release`
     release = threading.Event()
 
 
@@ -71,6 +75,7 @@ class Proxy(http.server.BaseHTTPRequestHandler):
             length = int(m.group(2)) - int(m.group(1)) + 1 if m else file_bytes
             with Counter.lock:
                 over = Counter.dag_bytes + length > kFirstPictureShare * file_bytes
+                Counter.holding = over
             if over:
                 Counter.release.wait()
         headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection", "keep-alive")}
@@ -104,6 +109,9 @@ for a in ["--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftsha
           "--window-size=600,500", "--force-device-scale-factor=1", f"--user-data-dir={work}/chromium"]:
     options.add_argument(a)
 options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+downloads = f"{work}/downloads"
+os.makedirs(downloads, exist_ok=True)
+options.add_experimental_option("prefs", {"download.default_directory": downloads, "download.prompt_for_download": False})
 driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
 
 
@@ -181,17 +189,21 @@ try:
     fragment = "#" + "&".join(f"{k}={v!r}" for k, v in start.items())
     driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}{fragment}")
 
-    # Held: the first picture, from at most 5 % of the file.
-    first = wait_for("a first picture", lambda s: len(s["frames"]) > 0 and s["levelsLoaded"] == s["frames"][-1]["levels"])
+    # Held: the page has drawn what it got, at most 5 % of the file.
+    def caught_up(s):
+        with Counter.lock:
+            forwarded = len(Counter.requests) if Counter.holding else -1
+        return s["levelsLoaded"] == forwarded and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == forwarded
+    held = wait_for("the levels before the hold", caught_up)
     coarse = canvas()
-    levels, count = first["frames"][-1]["levels"], first["levelCount"]
+    first, count = held["frames"][0], held["levelCount"]
     with Counter.lock:
         sent = Counter.dag_bytes
-    print(f"view_test: first picture from {levels} of {count} levels, {sent} of {file_bytes} bytes "
-          f"({100 * sent / file_bytes:.2f} %) sent by the server")
-    if sent > kFirstPictureShare * file_bytes:
+    print(f"view_test: first picture from {first['levels']} of {count} levels ({first['bytes']} bytes); held at "
+          f"{held['levelsLoaded']} levels, {sent} of {file_bytes} bytes ({100 * sent / file_bytes:.2f} %) sent by the server")
+    if sent > kFirstPictureShare * file_bytes or first["bytes"] > sent:
         fail(f"the first picture came after {sent} bytes, over 5 % of {file_bytes}")
-    if levels >= count:
+    if held["levelsLoaded"] >= count:
         fail("the stream was not held before its last level: the test proves nothing")
 
     Counter.release.set()
@@ -219,6 +231,34 @@ try:
     changed = float((hits(after) != hits(full)).mean())
     if changed < 0.01:
         fail(f"orbiting changed only {changed * 100:.2f} % of the pixels")
+
+    # The save button: the picture as drawn, as a PNG.
+    driver.find_element("id", "save").click()
+    saved = f"{downloads}/{dag_id}.png"
+    deadline = time.time() + 60
+    while not os.path.exists(saved) and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.2)  # renamed into place whole by Chromium, then closed
+    if not os.path.exists(saved):
+        fail("the save button saved no picture")
+    if not np.array_equal(np.asarray(Image.open(saved).convert("RGB")).astype(np.int64), after):
+        fail("the saved picture is not the one drawn")
+
+    # A GPU memory budget that holds the coarse levels only: the stream stops
+    # at the deepest level that fits, says so, and the picture is whole.
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&budget=0.25{fragment}")
+    budgeted = wait_for("the end of a budgeted stream", lambda s: s["done"] and len(s["frames"]) > 0
+                        and s["frames"][-1]["levels"] == s["levelsLoaded"])
+    print(f"view_test: with a budget of 0.25 MB: {budgeted['levelsLoaded']} of {budgeted['levelCount']} levels; "
+          f"\"{budgeted['budgetStop']}\"")
+    if not (0 < budgeted["levelsLoaded"] < budgeted["levelCount"]) or "stopped at" not in (budgeted["budgetStop"] or ""):
+        fail(f"the budget did not stop the stream: {json.dumps(budgeted)[:400]}")
+    shown = driver.find_element("id", "status").text
+    if "stopped at" not in shown:
+        fail(f"the page does not say the budget stopped it: \"{shown}\"")
+    covered = float(hits(canvas())[hits(cpu)].mean())
+    if covered < 0.99:
+        fail(f"the budgeted picture covers only {covered * 100:.2f} % of the full picture's hits")
 
     messages = driver.get_log("browser")
     if messages:

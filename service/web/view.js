@@ -233,8 +233,8 @@ async function start() {
   if (n === 0) throw new Error(`not even the root level fits in ${megabytes(budget)} of GPU memory`);
   if (n < plan.levels.length) {
     const need = Tracer.bytesOf(plan.levels, n + 1, tracer.rowShift);
-    const limit = options.budgetBytes <= tracer.capacityBytes() ? 'the budget (?budget=MB)' : 'the largest texture of this GPU';
-    state.budgetStop = `stopped at level ${n} of ${plan.levels.length}: level ${n + 1} would need ${megabytes(need)}, over ${megabytes(budget)}, ${limit}`;
+    const limit = options.budgetBytes <= tracer.capacityBytes() ? 'the budget (?budget=MB)' : 'the largest texture this GPU has';
+    state.budgetStop = `stopped at ${n} of ${plan.levels.length} levels: ${n + 1} would need ${megabytes(need)} of GPU memory, over ${megabytes(budget)}, ${limit}`;
   }
   state.levelsPlanned = n;
   state.bytesPlanned = plan.levels.slice(0, n).reduce((sum, s) => sum + s.bytes, 0);
