@@ -11,18 +11,32 @@ export class Tracer {
     const gl = canvas.getContext('webgl2', { antialias: false, preserveDrawingBuffer: true, alpha: false });
     if (!gl) throw new Error('this browser has no WebGL 2');
     this.gl = gl;
-    this.program = link(gl, shaders.vertex, shaders.fragment);
+    // Compiled while the first levels stream in: with KHR_parallel_shader_compile
+    // the page waits for it without blocking (linked() below).
+    this.parallel = gl.getExtension('KHR_parallel_shader_compile');
+    this.program = startLinking(gl, shaders.vertex, shaders.fragment);
+    this.ready = false;
+    this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
+    this.rowShift = Math.min(Math.log2(this.maxTextureSize) | 0, 14);
+    this.texture = null;
+    this.levelBase = new Int32Array(kMaxDepth);
+    this.loaded = 0;
+  }
+
+  // Resolves once the program is linked (throws with the compiler's message
+  // when it does not); draw() needs it.
+  async linked() {
+    const gl = this.gl;
+    if (this.parallel)
+      while (!gl.getProgramParameter(this.program, this.parallel.COMPLETION_STATUS_KHR)) await new Promise((resolve) => setTimeout(resolve, 5));
+    checkLinked(gl, this.program);
     this.uniforms = {};
     const count = gl.getProgramParameter(this.program, gl.ACTIVE_UNIFORMS);
     for (let i = 0; i < count; ++i) {
       const name = gl.getActiveUniform(this.program, i).name.replace(/\[0\]$/, '');
       this.uniforms[name] = gl.getUniformLocation(this.program, name);
     }
-    this.maxTextureSize = gl.getParameter(gl.MAX_TEXTURE_SIZE);
-    this.rowShift = Math.min(Math.log2(this.maxTextureSize) | 0, 14);
-    this.texture = null;
-    this.levelBase = new Int32Array(kMaxDepth);
-    this.loaded = 0;
+    this.ready = true;
   }
 
   // The most bytes one texture can hold here.
@@ -101,18 +115,27 @@ export class Tracer {
   }
 }
 
-function link(gl, vertexSource, fragmentSource) {
-  const compile = (type, source, name) => {
+function startLinking(gl, vertexSource, fragmentSource) {
+  const program = gl.createProgram();
+  for (const [type, source] of [
+    [gl.VERTEX_SHADER, vertexSource],
+    [gl.FRAGMENT_SHADER, fragmentSource],
+  ]) {
     const shader = gl.createShader(type);
     gl.shaderSource(shader, source);
     gl.compileShader(shader);
-    if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) throw new Error(`${name}: ${gl.getShaderInfoLog(shader)}`);
-    return shader;
-  };
-  const program = gl.createProgram();
-  gl.attachShader(program, compile(gl.VERTEX_SHADER, vertexSource, 'fullscreen.vert.glsl'));
-  gl.attachShader(program, compile(gl.FRAGMENT_SHADER, fragmentSource, 'trace.frag.glsl'));
+    gl.attachShader(program, shader);
+  }
   gl.linkProgram(program);
-  if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(`the shaders do not link: ${gl.getProgramInfoLog(program)}`);
   return program;
+}
+
+function checkLinked(gl, program) {
+  if (gl.getProgramParameter(program, gl.LINK_STATUS)) return;
+  const names = ['fullscreen.vert.glsl', 'trace.frag.glsl'];
+  const shaders = gl.getAttachedShaders(program);
+  shaders.forEach((shader, i) => {
+    if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) throw new Error(`${names[i]}: ${gl.getShaderInfoLog(shader)}`);
+  });
+  throw new Error(`the shaders do not link: ${gl.getProgramInfoLog(program)}`);
 }

@@ -39,7 +39,8 @@ const state = {
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
   budgetStop: null,   // why the stream stops short of the last level
-  frames: [],         // {levels, bytes, camera, ms}: the pictures drawn (ms with timing=1)
+  frames: [],         // {levels, bytes, camera, at, ms}: the pictures drawn (ms: with timing=1)
+  arrivals: [],       // {level, bytes, at}: when each level was in (at: ms since the page's start)
   done: false,
   error: null,
 };
@@ -66,7 +67,7 @@ function showProgress() {
 }
 
 function requestDraw() {
-  if (drawPending || !tracer || !cameraSet) return;
+  if (drawPending || !tracer || !tracer.ready || !cameraSet) return;
   drawPending = true;
   requestAnimationFrame(draw);
 }
@@ -77,7 +78,7 @@ function draw() {
   const rays = camera.rays(plan, canvas.width, canvas.height);
   const coneSlope = (options.lod * 2 * rays.tanHalfFov) / canvas.height;
   tracer.draw(rays, coneSlope, light);
-  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), ms: null };
+  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), at: started, ms: null };
   if (options.timing) {
     tracer.finish();
     frame.ms = performance.now() - started;
@@ -222,6 +223,8 @@ async function start() {
   ]);
   plan = planOf(JSON.parse(metaText));
   tracer = new Tracer(canvas, { vertex, fragment });
+  const linked = tracer.linked().then(requestDraw);
+  linked.catch(() => {});  // awaited below, after the stream
   sizeCanvas();
   window.addEventListener('resize', sizeCanvas);
 
@@ -256,10 +259,12 @@ async function start() {
       history.replaceState(null, '', location.pathname + location.search + camera.fragment());
     }
     state.levelsLoaded = l + 1;
+    state.arrivals.push({ level: l, bytes: s.bytes, at: performance.now() });
     showProgress();
     requestDraw();
   }
   coarseWords = coarseWords.slice(0, fitLevel + 1);
+  await linked;
   state.done = true;
   showProgress();
 }
