@@ -8,8 +8,10 @@
 #   - released, once every level is in: >= 99 % of the pixels agree on hit or
 #     miss and >= 95 % of the pixels both hit agree on every channel within
 #     kShadeTolerance of 255;
+#   - the index (GET /) shows the DAG's preview, linking to its view;
 #   - orbited by a mouse drag, the picture is the CPU's of the orbited
 #     camera (the page's URL fragment), by the same measure, and it changed;
+#     the up arrow raises the camera by 5 degrees; two fingers apart zoom in;
 #   - the save button saves the picture drawn;
 #   - a GPU memory budget below the file stops the stream at the deepest
 #     level that fits, the page says so, and its picture is whole;
@@ -32,6 +34,7 @@ from PIL import Image
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.keys import Keys
 
 base, svodag, dag_file, dag_id, work = sys.argv[1:6]
 upstream = urllib.parse.urlparse(base)
@@ -180,6 +183,19 @@ def compare(gpu, cpu, what):
 
 
 try:
+    # The index: the DAG with its preview, linking to its view.
+    driver.get(f"{page_base}/")
+    deadline = time.time() + 120
+    preview = None
+    while time.time() < deadline and not preview:
+        preview = driver.execute_script(
+            f"const a = document.querySelector('a[href=\"/view/{dag_id}\"]'); const i = a && a.querySelector('img');"
+            "return i && i.complete && i.naturalWidth > 0 ? [i.naturalWidth, a.textContent] : null;")
+        time.sleep(0.05)
+    if not preview:
+        fail(f"the index shows no preview linking to /view/{dag_id}")
+    print(f"view_test: the index links to /view/{dag_id} with a {preview[0]} pixel wide preview (\"{preview[1]}\")")
+
     # A camera of its own, not the fit one: the test does not depend on how the page frames.
     meta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{dag_id}/meta"], check=True, capture_output=True).stdout)
     header = meta["header"]
@@ -203,6 +219,8 @@ try:
           f"{held['levelsLoaded']} levels, {sent} of {file_bytes} bytes ({100 * sent / file_bytes:.2f} %) sent by the server")
     if sent > kFirstPictureShare * file_bytes or first["bytes"] > sent:
         fail(f"the first picture came after {sent} bytes, over 5 % of {file_bytes}")
+    if first["levels"] < 1:
+        fail("the page drew a picture before any level was in")
     if held["levelsLoaded"] >= count:
         fail("the stream was not held before its last level: the test proves nothing")
 
@@ -236,13 +254,36 @@ try:
     driver.find_element("id", "save").click()
     saved = f"{downloads}/{dag_id}.png"
     deadline = time.time() + 60
-    while not os.path.exists(saved) and time.time() < deadline:
+    while not os.path.exists(saved) and time.time() < deadline:  # Chromium renames it into place whole
         time.sleep(0.05)
-    time.sleep(0.2)  # renamed into place whole by Chromium, then closed
     if not os.path.exists(saved):
         fail("the save button saved no picture")
     if not np.array_equal(np.asarray(Image.open(saved).convert("RGB")).astype(np.int64), after):
         fail("the saved picture is not the one drawn")
+
+    # A key orbits too: up is 5 degrees of elevation.
+    ActionChains(driver).send_keys_to_element(view, Keys.ARROW_UP).perform()
+    keyed = wait_for("the picture after a key", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                     and s["frames"][-1]["camera"] != orbited["frames"][-1]["camera"])
+    if abs(camera_of(keyed["frames"][-1]["camera"])["el"] - moved["el"] - 5) > 1e-6:
+        fail(f"the up arrow did not raise the camera by 5 degrees: {keyed['frames'][-1]['camera']}")
+
+    # Touch: two fingers moving apart zoom in (a pinch), and nothing else.
+    rect = driver.execute_script("const r = document.getElementById('view').getBoundingClientRect(); return [r.x, r.y, r.width, r.height];")
+    cx, cy = rect[0] + rect[2] / 2, rect[1] + rect[3] / 2
+    touch = lambda kind, spread: driver.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": kind, "touchPoints": [] if kind == "touchEnd" else [
+        {"x": cx - spread, "y": cy, "id": 1}, {"x": cx + spread, "y": cy, "id": 2}]})
+    before = camera_of(driver.execute_script("return location.hash"))
+    touch("touchStart", 20)
+    for spread in (30, 40, 50):
+        touch("touchMove", spread)
+    touch("touchEnd", 0)
+    pinched = wait_for("the picture after a pinch", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                       and camera_of(s["frames"][-1]["camera"])["dist"] != before["dist"])
+    after_pinch = camera_of(pinched["frames"][-1]["camera"])
+    ratio = after_pinch["dist"] / before["dist"]
+    if abs(ratio - 0.4) > 1e-6 or abs(after_pinch["az"] - before["az"]) > 1e-6 or abs(after_pinch["el"] - before["el"]) > 1e-6:
+        fail(f"a pinch from 40 to 100 pixels should bring the camera 2.5 times nearer and not orbit: {before} -> {after_pinch}")
 
     # A GPU memory budget that holds the coarse levels only: the stream stops
     # at the deepest level that fits, says so, and the picture is whole.

@@ -14,7 +14,8 @@ RUN bash deploy/install-deps.sh \
  && ctest --test-dir build --output-on-failure -j2 -E "fuzz|slurm" \
  && mkdir -p /out/bin /out/lib \
  && cp build/apps/svodag build/apps/svodag-vdb build/apps/svodag-render build/apps/svodag-serve /out/bin/ \
- && find build -name 'libsvodag_*.so' -exec cp {} /out/lib/ \;
+ && find build -name 'libsvodag_*.so' -exec cp {} /out/lib/ \; \
+ && cp -r build/share /out/share
 
 FROM debian:bookworm-slim
 # The shared libraries the binaries link, and nothing to build with. Their
@@ -29,6 +30,8 @@ RUN apt-get update \
  && mkdir -p /data && chown svodag:svodag /data
 COPY --from=build /out/bin/ /usr/local/bin/
 COPY --from=build /out/lib/ /usr/local/lib/
+# The browser viewer's files, where svodag-serve in /usr/local/bin looks for them.
+COPY --from=build /out/share/ /usr/local/share/
 RUN ldconfig && svodag --version
 USER 999
 WORKDIR /data

@@ -67,7 +67,7 @@ function showProgress() {
 }
 
 function requestDraw() {
-  if (drawPending || !tracer || !tracer.ready || !cameraSet) return;
+  if (drawPending || !tracer || !tracer.ready || tracer.loaded === 0 || !cameraSet) return;
   drawPending = true;
   requestAnimationFrame(draw);
 }
@@ -111,10 +111,16 @@ function sizeCanvas() {
 const pointers = new Map();  // pointerId -> {x, y}
 let pinch = null;            // {distance, x, y} of two pointers
 
+// Two pointers' distance and midpoint.
+function pinchOf() {
+  const [a, b] = [...pointers.values()];
+  return { distance: Math.hypot(a.x - b.x, a.y - b.y), x: (a.x + b.x) / 2, y: (a.y + b.y) / 2 };
+}
+
 canvas.addEventListener('pointerdown', (e) => {
   canvas.setPointerCapture(e.pointerId);
   pointers.set(e.pointerId, { x: e.clientX, y: e.clientY, pan: e.button === 2 || e.shiftKey || e.ctrlKey });
-  pinch = null;
+  pinch = pointers.size === 2 ? pinchOf() : null;
 });
 canvas.addEventListener('pointermove', (e) => {
   const p = pointers.get(e.pointerId);
@@ -125,8 +131,7 @@ canvas.addEventListener('pointermove', (e) => {
     else camera.orbit(dx * 0.4, dy * 0.4);
   } else if (pointers.size === 2) {
     p.x = e.clientX, p.y = e.clientY;
-    const [a, b] = [...pointers.values()];
-    const now = { distance: Math.hypot(a.x - b.x, a.y - b.y), x: (a.x + b.x) / 2, y: (a.y + b.y) / 2 };
+    const now = pinchOf();
     if (pinch) {
       if (now.distance > 0 && pinch.distance > 0) camera.zoom(pinch.distance / now.distance);
       camera.pan(-(now.x - pinch.x) / canvas.clientHeight, (now.y - pinch.y) / canvas.clientHeight);
@@ -195,6 +200,7 @@ let coarseWords = [];  // the first interior levels' words, for the fit camera
 let fitLevel = 0;      // the deepest of them
 
 function fitCamera() {
+  if (coarseWords.length <= fitLevel) return;  // not in yet
   camera.fit(plan, coarseBox(plan, coarseWords, fitLevel));
   cameraSet = true;
 }
@@ -223,8 +229,7 @@ async function start() {
   ]);
   plan = planOf(JSON.parse(metaText));
   tracer = new Tracer(canvas, { vertex, fragment });
-  const linked = tracer.linked().then(requestDraw);
-  linked.catch(() => {});  // awaited below, after the stream
+  const linked = tracer.linked().then(requestDraw, fail);
   sizeCanvas();
   window.addEventListener('resize', sizeCanvas);
 
@@ -246,7 +251,7 @@ async function start() {
   fitLevel = Math.min(2, plan.depth - 3, n - 1);
   showProgress();
 
-  for (let l = 0; l < n; ++l) {
+  for (let l = 0; l < n && !state.error; ++l) {
     const s = plan.levels[l];
     const bytes = await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, (got) => {
       state.bytesLoaded += got;
@@ -263,8 +268,8 @@ async function start() {
     showProgress();
     requestDraw();
   }
-  coarseWords = coarseWords.slice(0, fitLevel + 1);
   await linked;
+  if (state.error) return;
   state.done = true;
   showProgress();
 }
@@ -275,8 +280,11 @@ canvas.addEventListener('webglcontextlost', (e) => {
   showProgress();
 });
 
-start().catch((e) => {
+function fail(e) {
+  if (state.error) return;
   state.error = String(e.message || e);
   showProgress();
   console.error(`svodag viewer: ${state.error}`);
-});
+}
+
+start().catch(fail);
