@@ -1,9 +1,11 @@
 #!/usr/bin/python3
 # One viewer page load in headless Chromium (WebGL2 on SwiftShader, the CPU),
 # optionally with the network throttled by the browser; prints one JSON line:
-# time to the first picture and to the full resolution (ms from navigation,
-# each until the GPU is done with the frame), the level arrivals, and the
-# median frame time of redraws after orbiting by keys.
+# when the first picture and the full resolution were drawn (ms from the
+# navigation's start, when the page hands the frame to the GPU: with FRAMES
+# 0 nothing waits for the GPU, so the stream goes at the network's pace),
+# when each level was in, and with FRAMES > 0 the median frame time of that
+# many redraws after orbiting by keys (timing=1: each frame waited for).
 #   bench/view/measure.py URL_OF_VIEW WIDTH HEIGHT MBIT_PER_S|0 FRAMES [SCREENSHOT.png]
 import json
 import statistics
@@ -27,7 +29,8 @@ try:
     if mbit > 0:
         driver.set_network_conditions(offline=False, latency=2, download_throughput=int(mbit * 1e6 / 8),
                                       upload_throughput=int(mbit * 1e6 / 8))
-    driver.get(f"{url}{'&' if '?' in url else '?'}width={width}&height={height}&timing=1")
+    timing = "&timing=1" if redraws > 0 else ""
+    driver.get(f"{url}{'&' if '?' in url else '?'}width={width}&height={height}{timing}")
 
     def state():
         return driver.execute_script("return window.viewerState")
@@ -40,7 +43,6 @@ try:
         if s["done"] and s["frames"] and s["frames"][-1]["levels"] == s["levelsLoaded"]:
             break
         time.sleep(0.05)
-    done = lambda f: f["at"] + (f["ms"] or 0)
     first = s["frames"][0]
     full = next(f for f in s["frames"] if f["levels"] == s["levelsLoaded"])
     if screenshot:
@@ -54,8 +56,9 @@ try:
             time.sleep(0.01)
         times.append(state()["frames"][-1]["ms"])
     print(json.dumps({
-        "first_ms": round(done(first)), "first_levels": first["levels"], "first_bytes": first["bytes"],
-        "full_ms": round(done(full)), "levels": s["levelsLoaded"], "level_count": s["levelCount"],
+        "first_ms": round(first["at"]), "first_levels": first["levels"], "first_bytes": first["bytes"],
+        "full_ms": round(full["at"]), "all_in_ms": round(s["arrivals"][-1]["at"]),
+        "levels": s["levelsLoaded"], "level_count": s["levelCount"],
         "bytes": s["bytesLoaded"], "budget_stop": s["budgetStop"],
         "arrivals": [{"level": a["level"], "bytes": a["bytes"], "at": round(a["at"])} for a in s["arrivals"]],
         "frame_ms": round(statistics.median(times), 1) if times else None,

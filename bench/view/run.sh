@@ -33,6 +33,7 @@ base=http://127.0.0.1:$port
 measure() { /usr/bin/python3 "$here/measure.py" "$@"; }
 
 results=$work/results.jsonl
+load_before=$(cut -d' ' -f1 /proc/loadavg)
 for depth in 10 11 12; do
   for mbit in 0 200 20; do
     echo "bench/view: bunny-$depth, ${mbit} Mbit/s" >&2
@@ -50,19 +51,22 @@ measure "$base/view/bunny-12" 640 360 0 0 "$top/docs/viewing-bunny-12.png" >/dev
 measure "$base/view/bunny-12?budget=1" 640 360 0 0 "$top/docs/viewing-budget.png" >/dev/null
 
 commit=$(git -C "$top" rev-parse --short HEAD)
+load="$load_before to $(cut -d' ' -f1 /proc/loadavg)"
 cores=$(nproc)
-/usr/bin/python3 - "$results" "$top/docs/viewing.md" "$commit" "$cores" "$work/root" <<'PY'
+/usr/bin/python3 - "$results" "$top/docs/viewing.md" "$commit" "$cores" "$work/root" "$load" <<'PY'
 import json, os, sys
-results, doc, commit, cores, root = sys.argv[1:6]
+results, doc, commit, cores, root, load = sys.argv[1:7]
 runs = [json.loads(line) for line in open(results)]
 mb = lambda n: f"{n / 2**20:.2f}"
 out = [f"## Figures\n",
        f"Made by `bench/view/run.sh` (commit {commit}, {cores} cores shared with other work): svodag-serve and Debian's "
        "headless Chromium on one machine, over loopback, the page's WebGL2 on **SwiftShader, the software rasteriser** "
-       "(no GPU: the times are CPU times, a GPU is orders of magnitude faster). Times are from the navigation's start "
-       "until the GPU has finished the frame (`?timing=1`).\n",
+       "(no GPU: the times are CPU times, a GPU is orders of magnitude faster), and the machine's load average was "
+       f"{load} while it ran: take the times as an order of magnitude. Times are from the navigation's start (which "
+       "includes about 1 s of WebGL context creation and shader compilation on SwiftShader); a picture counts when the "
+       "page hands it to the GPU, and is on screen one frame time (the last table) later.\n",
        "### Streaming (640×360, network throttled by the browser)\n",
-       "| bunny | file MB | network | first picture | its levels | its KB | full resolution | levels | MB fetched |",
+       "| bunny | file MB | network | first picture | its levels | its KB | all levels in | full resolution | MB fetched |",
        "|---|---|---|---|---|---|---|---|---|"]
 for r in runs:
     if r.get("frames"):
@@ -71,7 +75,7 @@ for r in runs:
     size = os.path.getsize(f"{root}/bunny-{r['depth']}.svdag")
     net = "loopback" if r["mbit"] == 0 else f"{r['mbit']} Mbit/s"
     out.append(f"| {2 ** r['depth']}³ | {mb(size)} | {net} | {x['first_ms'] / 1000:.2f} s | {x['first_levels']} of {x['level_count']} | "
-               f"{x['first_bytes'] / 1024:.1f} | {x['full_ms'] / 1000:.2f} s | {x['levels']} | {mb(x['bytes'])} |")
+               f"{x['first_bytes'] / 1024:.1f} | {x['all_in_ms'] / 1000:.2f} s | {x['full_ms'] / 1000:.2f} s | {mb(x['bytes'])} |")
 out += ["", "### Bytes per level (fetched root first, one Range request each)\n"]
 depths = sorted({r["depth"] for r in runs})
 levels = {r["depth"]: r["run"]["arrivals"] for r in runs if not r.get("frames") and r["mbit"] == 0}
