@@ -34,8 +34,7 @@ expect 200 GET /web/view.js
   fail "/web/view.js: Content-Type $(header Content-Type)"
 expect 200 GET /web/trace.frag.glsl
 [[ "$(header Content-Type)" == "text/plain; charset=utf-8" ]] || fail "/web/trace.frag.glsl: Content-Type $(header Content-Type)"
-# Nothing in the scripts evaluates a string as code.
-grep -nE '\beval\(|new Function|set(Timeout|Interval)\( *["'\''`]|innerHTML' "$work/body" && fail "the page evaluates strings"
+# Nothing in the scripts evaluates a string as code or keeps state in the browser.
 for f in "$here"/../service/web/*.js; do
   grep -nE '\beval\(|new Function|set(Timeout|Interval)\( *["'\''`]|innerHTML|document\.cookie|localStorage' "$f" &&
     fail "$(basename "$f") evaluates strings as code or keeps state"
@@ -45,16 +44,18 @@ expect 400 GET /view/.hidden
 expect 405 POST /view/bunny
 expect 405 DELETE /
 # The other requests that look for files outside: a second server on a copy
-# of the files with a symlink, a FIFO, a folder and a file of an unknown kind in it.
+# of the files with a symlink, a FIFO, a folder, a file too large and one of
+# an unknown kind in it.
 stop_server
 cp -r "$(dirname "$serve")/../share/svodag/web" "$work/web"
 ln -s /etc/passwd "$work/web/passwd.js"
 mkfifo "$work/web/fifo.js"
 mkdir "$work/web/folder.js"
 echo secret >"$work/web/secret.txt"
+head -c $((4 * 1024 * 1024 + 1)) /dev/zero >"$work/web/big.js"  # past the 4 MiB a viewer file may have
 echo 'x' >"$work/secret.js"
 start_server --root "$work/root" --web "$work/web"
-for path in /web/passwd.js /web/fifo.js /web/folder.js /web/secret.txt /web/../secret.js /web/%2e%2e/secret.js \
+for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.txt /web/../secret.js /web/%2e%2e/secret.js \
   /web/..%2fsecret.js /web/.%2e/secret.js /web/%2fetc%2fpasswd /web/ /web/view.js%00.html /web/View.js /view/../web/view.js; do
   got=$(code GET "$path" --path-as-is)
   [ "$got" = 404 ] || [ "$got" = 400 ] || fail "GET $path: $got, expected 404"
