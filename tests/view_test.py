@@ -206,10 +206,13 @@ try:
     driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}{fragment}")
 
     # Held: the page has drawn what it got, at most 5 % of the file.
+    # (The page asks for the next level once the last is in the texture, so
+    # a request held means every level before it is.)
     def caught_up(s):
         with Counter.lock:
-            forwarded = len(Counter.requests) if Counter.holding else -1
-        return s["levelsLoaded"] == forwarded and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == forwarded
+            forwarded = Counter.dag_bytes if Counter.holding else -1
+        return (s["bytesLoaded"] == forwarded and s["levelsLoaded"] > 0 and len(s["frames"]) > 0
+                and s["frames"][-1]["levels"] == s["levelsLoaded"])
     held = wait_for("the levels before the hold", caught_up)
     coarse = canvas()
     first, count = held["frames"][0], held["levelCount"]

@@ -76,7 +76,7 @@ for r in runs:
     net = "loopback" if r["mbit"] == 0 else f"{r['mbit']} Mbit/s"
     out.append(f"| {2 ** r['depth']}³ | {mb(size)} | {net} | {x['first_ms'] / 1000:.2f} s | {x['first_levels']} of {x['level_count']} | "
                f"{x['first_bytes'] / 1024:.1f} | {x['all_in_ms'] / 1000:.2f} s | {x['full_ms'] / 1000:.2f} s | {mb(x['bytes'])} |")
-out += ["", "### Bytes per level (fetched root first, one Range request each)\n"]
+out += ["", "### Bytes per level (fetched root first)\n"]
 depths = sorted({r["depth"] for r in runs})
 levels = {r["depth"]: r["run"]["arrivals"] for r in runs if not r.get("frames") and r["mbit"] == 0}
 out.append("| level | " + " | ".join(f"{2 ** d}³ KB" for d in depths) + " |")

@@ -219,6 +219,18 @@ async function text(url) {
   return response.text();
 }
 
+// The first levels that lie within 64 KB of the root's start and a 20th of
+// the file (the file packs them in order, with at most 4 bytes of padding
+// between), so the first picture always comes from a small part of the file:
+// {count, offset, length} of the one range that holds them.
+function coarsePrefix(levels, fileBytes) {
+  const limit = Math.min(64 * 1024, fileBytes / 20);
+  const end = (l) => levels[l].offset + levels[l].bytes;
+  let count = 1;
+  while (count < levels.length && end(count) - levels[0].offset <= limit) ++count;
+  return { count, offset: levels[0].offset, length: end(count - 1) - levels[0].offset };
+}
+
 async function start() {
   title.textContent = id;
   document.title = `${id} · svodag`;
@@ -228,6 +240,16 @@ async function start() {
     text(`${dagUrl}/meta`),
   ]);
   plan = planOf(JSON.parse(metaText));
+  // The coarse levels in one request, asked for before the GPU is set up
+  // (which takes a second on a software rasteriser): one round trip before
+  // the first picture instead of one per level.
+  const received = (got) => {
+    state.bytesLoaded += got;
+    showProgress();
+  };
+  const prefix = coarsePrefix(plan.levels, plan.bytes);
+  const prefixBytes = fetchRange(dagUrl, plan.checksum, prefix.offset, prefix.length, received);
+  prefixBytes.catch(() => {});  // awaited in the stream below, or the stream failed first
   tracer = new Tracer(canvas, { vertex, fragment });
   const linked = tracer.linked().then(requestDraw, fail);
   sizeCanvas();
@@ -245,7 +267,7 @@ async function start() {
     state.budgetStop = `stopped at ${n} of ${plan.levels.length} levels: ${n + 1} would need ${megabytes(need)} of GPU memory, over ${megabytes(budget)}, ${limit}`;
   }
   state.levelsPlanned = n;
-  state.bytesPlanned = plan.levels.slice(0, n).reduce((sum, s) => sum + s.bytes, 0);
+  state.bytesPlanned = prefix.length + plan.levels.slice(prefix.count, n).reduce((sum, s) => sum + s.bytes, 0);
   tracer.allocate(plan, n);
   cameraSet = camera.readFragment(location.hash);
   fitLevel = Math.min(2, plan.depth - 3, n - 1);
@@ -253,12 +275,10 @@ async function start() {
 
   for (let l = 0; l < n && !state.error; ++l) {
     const s = plan.levels[l];
-    const bytes = await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, (got) => {
-      state.bytesLoaded += got;
-      showProgress();
-    });
+    const at = s.offset - prefix.offset;
+    const bytes = l < prefix.count ? (await prefixBytes).subarray(at, at + s.bytes) : await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, received);
     tracer.upload(l, bytes);
-    if (l <= fitLevel) coarseWords.push(new Uint32Array(bytes.buffer));
+    if (l <= fitLevel) coarseWords.push(new Uint32Array(bytes.buffer, bytes.byteOffset, bytes.byteLength / 4));
     if (!cameraSet && l === fitLevel) {
       fitCamera();
       history.replaceState(null, '', location.pathname + location.search + camera.fragment());
