@@ -54,8 +54,8 @@ const char* contentTypeOf(const std::string& name) {
   return nullptr;
 }
 
-ViewerReply failure(unsigned status, std::string message) {
-  return {status, "", std::move(message), {}};
+ViewerReply failure(FailureKind kind, std::string message) {
+  return {Failure{kind, std::move(message)}, "", "", {}};
 }
 
 }  // namespace
@@ -84,13 +84,13 @@ ViewerReply ViewerFiles::answer(const std::string& url, Catalog& catalog) const 
   if (url.rfind("/view/", 0) == 0) {
     const std::string id = url.substr(6);
     if (!isValidId(id))
-      return failure(400,
+      return failure(FailureKind::BadName,
                      "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
-    std::string why;
-    if (!catalog.find(id, &why)) {
-      if (why == "no such DAG") return failure(404, "no DAG " + id);
-      return failure(500, "the DAG " + id + " is not valid: " + why);
-    }
+    Failure why;
+    if (!catalog.find(id, &why))
+      return failure(why.kind, why.kind == FailureKind::NotFound
+                                   ? "no DAG " + id
+                                   : "the DAG " + id + " is not valid: " + why.message);
     return file("view.html");
   }
   return file(url.substr(5));  // "/web/"
@@ -100,11 +100,13 @@ ViewerReply ViewerFiles::file(const std::string& name) const {
   const char* type = contentTypeOf(name);
   if (!type)
     return failure(
-        404, "not a viewer file's name (a-z 0-9 _ . -, ending .html .js .css .glsl .png or .svg)");
-  if (directoryFd_ < 0) return failure(404, "the viewer is not installed with this server (--web)");
+        FailureKind::NotFound,
+        "not a viewer file's name (a-z 0-9 _ . -, ending .html .js .css .glsl .png or .svg)");
+  if (directoryFd_ < 0)
+    return failure(FailureKind::NotFound, "the viewer is not installed with this server (--web)");
   // Non-blocking: a FIFO put in the folder holds nothing.
   const int fd = openBeneath(directoryFd_, name, O_RDONLY | O_NONBLOCK);
-  if (fd < 0) return failure(404, "no viewer file " + name);
+  if (fd < 0) return failure(FailureKind::NotFound, "no viewer file " + name);
   struct stat st;
   std::string body;
   const bool regular = ::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size <= kMaxFileBytes;
@@ -120,8 +122,8 @@ ViewerReply ViewerFiles::file(const std::string& name) const {
     body.resize(got);
   }
   ::close(fd);
-  if (!regular) return failure(404, "no viewer file " + name);
-  ViewerReply reply{200,
+  if (!regular) return failure(FailureKind::NotFound, "no viewer file " + name);
+  ViewerReply reply{std::nullopt,
                     type,
                     std::move(body),
                     {{"X-Content-Type-Options", "nosniff"}, {"Cache-Control", "no-cache"}}};

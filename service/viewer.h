@@ -11,14 +11,16 @@
 #include <utility>
 #include <vector>
 
+#include "service/failure.h"
+
 namespace svodag::service {
 
 class Catalog;
 
-// What the viewer answers: a file, or an error (status >= 400, `body` the
-// message, which names no server path).
+// What the viewer answers: a file, or a failure whose kind gives the status
+// (service/failure.h) and whose message names no server path.
 struct ViewerReply {
-  unsigned status = 200;
+  std::optional<Failure> failure;
   std::string contentType;
   std::string body;
   std::vector<std::pair<std::string, std::string>> headers;
