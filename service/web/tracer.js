@@ -44,26 +44,32 @@ export class Tracer {
     return 4 * 2 ** this.rowShift * this.maxTextureSize;
   }
 
-  // The bytes the first n levels take in the texture (each from a row of its own).
-  static bytesOf(levels, n, rowShift) {
+  // Where the first n levels go: the word each starts at (a row of its
+  // own), and the rows they take.
+  static layout(levels, n, rowShift) {
     const row = 2 ** rowShift;
+    const bases = [];
     let rows = 0;
-    for (let l = 0; l < n; ++l) rows += Math.ceil(levels[l].bytes / 4 / row);
-    return rows * row * 4;
+    for (let l = 0; l < n; ++l) {
+      bases.push(rows * row);
+      rows += Math.ceil(levels[l].bytes / 4 / row);
+    }
+    return { bases, rows };
+  }
+
+  // The bytes the first n levels take in the texture.
+  static bytesOf(levels, n, rowShift) {
+    return Tracer.layout(levels, n, rowShift).rows * 2 ** rowShift * 4;
   }
 
   // Allocates the texture for the first n levels of the plan.
   allocate(plan, n) {
     const gl = this.gl;
-    const row = 2 ** this.rowShift;
-    let rows = 0;
-    for (let l = 0; l < n; ++l) {
-      this.levelBase[l] = rows * row;
-      rows += Math.ceil(plan.levels[l].bytes / 4 / row);
-    }
+    const { bases, rows } = Tracer.layout(plan.levels, n, this.rowShift);
+    this.levelBase.set(bases);
     this.texture = gl.createTexture();
     gl.bindTexture(gl.TEXTURE_2D, this.texture);
-    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.R32UI, row, Math.max(1, rows));
+    gl.texStorage2D(gl.TEXTURE_2D, 1, gl.R32UI, 2 ** this.rowShift, Math.max(1, rows));
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.NEAREST);
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.NEAREST);
     this.depth = plan.depth;
