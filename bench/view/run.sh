@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The browser viewer's figures -> the "Figures" section of docs/viewing.md
-# (and its screenshots): the bunny at depths 10-12 streamed from
+# (and its screenshots): the bunny at depths 10-12 and 14 streamed from
 # svodag-serve over loopback into headless Chromium (WebGL2 on SwiftShader,
 # the software rasteriser: every figure here is CPU time), unthrottled and
 # throttled by the browser to 200 and 20 Mbit/s; frame times at three sizes.
@@ -18,8 +18,9 @@ cleanup() {
 }
 trap cleanup EXIT
 
+depths="10 11 12 14"  # 14: 206 MB, most of what SwiftShader's largest texture (256 MB) holds
 mkdir -p "$work/root"
-for depth in 10 11 12; do
+for depth in $depths; do
   "$build/apps/svodag" build "$top/data/bunny.ply" -o "$work/root/bunny-$depth.svdag" --depth $depth 2>/dev/null
 done
 "$build/apps/svodag-serve" --root "$work/root" --port 0 >"$work/serve.out" 2>"$work/serve.err" &
@@ -34,7 +35,7 @@ measure() { /usr/bin/python3 "$here/measure.py" "$@"; }
 
 results=$work/results.jsonl
 load_before=$(cut -d' ' -f1 /proc/loadavg)
-for depth in 10 11 12; do
+for depth in $depths; do
   for mbit in 0 200 20; do
     echo "bench/view: bunny-$depth, ${mbit} Mbit/s" >&2
     printf '{"depth": %d, "mbit": %s, "size": "640x360", "run": %s}\n' $depth $mbit \
