@@ -12,19 +12,32 @@
 // as good as random, and pays a mispredicted branch on many of its steps;
 // here there is no branch on it, and four rays share the instructions.
 //
+// What is shared and what is not. The set-up (prepare) computes through
+// render/lanes.h's templates, the scalar walk's own formulas over __m256d.
+// The step and its slab test (step, slabEntry) are written out in
+// intrinsics, the formulas of lanes.h's planeTime, minOf, slabPlanes and
+// slabSpan operation for operation: through the templates GCC made this
+// loop 5% larger and the walk 12-15% slower in CPU time (docs/tracing.md,
+// "One definition of the walks' arithmetic"). trace_test and slab_test
+// hold the two walks to the same hits and steps; lanes_test the templates
+// to the same bits in lanes as alone. The step functions themselves stay
+// two: RayWalk walks any tree (every encoding, cones, rays parallel to an
+// axis) a ray at a time in registers; this one reads the tracing layout's
+// blocks directly and keeps its lanes' stacks in memory.
+//
 // The tree is the tracing layout's (TracingDagTree in trace.cpp): Ref is
 // the child's block index shifted over its 8-bit mask, a level above the
 // bricks the brick itself, and below that the 2x2x2 group's byte; entries()
 // gives the blocks. Rays with a cone are not walked here (the caller sees
 // to it). Rays are set up four at a time (prepare(): RayWalk::start's
-// arithmetic, operation for operation, in the node the batch shares where
-// it can); the rare ray that does not move along all three axes is walked
-// alone by RayWalk.
+// formulas, in the node the batch shares where it can); the rare ray that
+// does not move along all three axes is walked alone by RayWalk.
 #include <immintrin.h>
 
 #include <array>
 #include <cstdint>
 
+#include "render/lanes.h"
 #include "render/traverse.h"
 
 namespace svodag::detail {
@@ -115,7 +128,7 @@ class WideWalk {
   }
 
   // RayWalk::start for rays first.. first + 3 of the batch (those there
-  // are), operation for operation, into prepared_: each ray's kind, and for
+  // are), through the same formulas (render/lanes.h), into prepared_: each ray's kind, and for
   // those the lanes take, the state the scalar walk would start in. A
   // ray that does not move along all three axes, or is no ray (a
   // coordinate not finite), goes through RayWalk::start itself (kAlone).
@@ -157,11 +170,11 @@ class WideWalk {
     for (int a = 0; a < 3; ++a) {
       const __m256d lo = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.lo[a])), _mm256_set1_pd(double(gridSize - bounds_.hi[a])), negative[a]);
       const __m256d hi = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.hi[a])), _mm256_set1_pd(double(gridSize - bounds_.lo[a])), negative[a]);
-      const __m256d t0 = _mm256_mul_pd(_mm256_sub_pd(lo, mirrored[a]), inverse[a]), t1 = _mm256_mul_pd(_mm256_sub_pd(hi, mirrored[a]), inverse[a]);
+      const __m256d t0 = planeTime(lo, mirrored[a], inverse[a]), t1 = planeTime(hi, mirrored[a], inverse[a]);
       const __m256d later = _mm256_cmp_pd(t0, t, _CMP_GT_OQ);
       t = _mm256_blendv_pd(t, t0, later);
       axis = pick(axis, _mm256_set1_epi64x(a), asInts(later));
-      tExit = _mm256_min_pd(t1, tExit);  // std::min(tExit, t1)
+      tExit = minOf(tExit, t1);
     }
     const __m256d skipped = _mm256_cmp_pd(_mm256_set1_pd(tMin_), t, _CMP_GT_OQ);
     t = _mm256_blendv_pd(t, _mm256_set1_pd(tMin_), skipped);
@@ -169,7 +182,7 @@ class WideWalk {
     const __m256d starts = _mm256_andnot_pd(_mm256_cmp_pd(t, _mm256_set1_pd(timeLimit_), _CMP_GT_OQ), _mm256_cmp_pd(t, tExit, _CMP_LE_OQ));
     const __m256d farthest = _mm256_max_pd(_mm256_max_pd(_mm256_and_pd(origin[0], noSign), _mm256_and_pd(origin[1], noSign)), _mm256_and_pd(origin[2], noSign));
     const __m256d reach = _mm256_max_pd(_mm256_max_pd(speed[0], speed[1]), speed[2]);
-    _mm256_store_pd(p.slabMargin, _mm256_mul_pd(_mm256_set1_pd(1e-9), _mm256_add_pd(farthest, _mm256_mul_pd(_mm256_set1_pd(2.0), grid))));
+    _mm256_store_pd(p.slabMargin, slabMargin(farthest, grid));
     _mm256_store_pd(p.reach, reach);
 
     // In the batch's shared start node where the start point lies inside it
@@ -178,7 +191,7 @@ class WideWalk {
     __m256i shift = _mm256_set1_epi64x(depth - 1), inShared = _mm256_setzero_si256();
     if (shared_.shift >= 0 && shared_.shift < depth - 1) {
       const int64_t size = int64_t{2} << shared_.shift;
-      const __m256d margin = _mm256_mul_pd(_mm256_set1_pd(1e-9), _mm256_add_pd(_mm256_add_pd(farthest, _mm256_mul_pd(t, reach)), grid));
+      const __m256d margin = startMargin(farthest, t, reach, grid);
       __m256d inside = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
       for (int a = 0; a < 3; ++a) {
         const __m256d at = _mm256_add_pd(origin[a], _mm256_mul_pd(t, direction[a]));
@@ -194,7 +207,7 @@ class WideWalk {
     // RayWalk::pickChild, at the start: on a mid-plane, the upper half.
     const __m256i half = _mm256_sllv_epi64(_mm256_set1_epi64x(1), shift);
     for (int a = 0; a < 3; ++a) {
-      const __m256d m = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), mirrored[a]), inverse[a]);
+      const __m256d m = planeTime(toDouble(_mm256_add_epi64(c[a], half)), mirrored[a], inverse[a]);
       const __m256d upper = _mm256_or_pd(_mm256_cmp_pd(m, t, _CMP_LT_OQ), _mm256_cmp_pd(m, t, _CMP_EQ_OQ));
       c[a] = _mm256_add_epi64(c[a], _mm256_and_si256(half, asInts(upper)));
     }
@@ -340,7 +353,8 @@ class WideWalk {
     __builtin_prefetch(entries + laneOf<k>(last));
   }
 
-  // RayWalk::slabEntry in each lane of `slabbed`, operation for operation,
+  // RayWalk::slabEntry in each lane of `slabbed`, operation for operation
+  // (slabPlanes and slabSpan in render/lanes.h, written out: see the top),
   // for the cube `half` wide with centre `middle`, entered at t and left
   // at tNext (`base`: the lanes' mirrored origins): the lanes whose ray
   // passes by the slab (passBy), and the time each goes on from (from),

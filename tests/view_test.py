@@ -41,7 +41,7 @@ upstream = urllib.parse.urlparse(base)
 kSize = 256
 kFirstPictureShare = 0.05
 kShadeTolerance = 2  # of 255, per channel: 8-bit rounding of float32 against float64 shading
-kBackground = np.array([28, 30, 36])  # render.cpp's sky, 8-bit
+kBackground = np.array([28, 30, 36])  # render/shading.cpp's sky, 8-bit
 file_bytes = os.path.getsize(dag_file)
 
 

@@ -72,7 +72,7 @@ export class OrbitCamera {
     this.dist = Math.max(1e-9, this.dist * factor);
   }
 
-  // The camera in voxel space, as render.cpp's cameraRays makes it for a
+  // The camera in voxel space, as render/camera.cpp's cameraRays makes it for a
   // {"position", "target", "up": [0, 1, 0], "fov"} camera.
   rays(plan, width, height) {
     const toVoxels = (w) => w.map((x, a) => (x - plan.origin[a]) / plan.voxelSize);

@@ -7,7 +7,7 @@
 // direction is negative. It stops at the first set cube that is a voxel, no
 // wider than the cone uConeSlope * t (level of detail), or whose level is not
 // loaded yet (so the picture is whole at every stage of the stream). The
-// hit is shaded as `svodag render` shades it (render/render.cpp, Lambert).
+// hit is shaded as `svodag render` shades it (render/shading.cpp, Lambert).
 precision highp float;
 precision highp int;
 precision highp usampler2D;
@@ -23,7 +23,7 @@ uniform int uRowShift;
 uniform int uLevelBase[kMaxDepth];
 uniform int uDepth;   // the grid is 2^uDepth voxels a side; levels 0 .. uDepth-2
 uniform int uLoaded;  // levels 0 .. uLoaded-1 are in uNodes
-// The camera in voxel space (render.h, CameraRays).
+// The camera in voxel space (render/camera.h, CameraRays).
 uniform vec3 uEye, uForward, uRight, uUp;
 uniform float uTanHalfFov, uAspect;
 uniform vec2 uSize;
@@ -189,7 +189,7 @@ void main() {
   }
   if (!hit) return;
 
-  // The face the ray entered its cube through (render.cpp's Shader).
+  // The face the ray entered its cube through (render/shading.cpp).
   int a = axis < 0 ? 0 : axis;
   vec3 normal = vec3(0.0);
   if (axis >= 0) normal[a] = ((flip >> a) & 1) != 0 ? 1.0 : -1.0;
