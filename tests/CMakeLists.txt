@@ -37,6 +37,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/service/jobs_test.cpp
   ${PROJECT_SOURCE_DIR}/service/paths_test.cpp
   ${PROJECT_SOURCE_DIR}/service/server_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/viewer_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
@@ -95,3 +96,6 @@ add_test(NAME slurm_array_build
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(slurm_array_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 add_subdirectory(fuzz)
+add_test(NAME serve_viewer
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+set_tests_properties(serve_viewer PROPERTIES SKIP_RETURN_CODE 77)
