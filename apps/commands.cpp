@@ -15,17 +15,23 @@
 namespace svodag {
 
 void addVdbCommands(CLI::App& app, VdbCommands& c) {
-  c.stats = app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
+  c.stats =
+      app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
   c.stats->add_option("file", c.path)->required();
   c.stats->add_flag("--json", c.json, "one JSON object instead of tables");
-  const char* expansionMemory = "the most memory the expansion of the DAG may take, e.g. 8G (default: half of the machine's, or of the cgroup limit)";
+  const char* expansionMemory =
+      "the most memory the expansion of the DAG may take, e.g. 8G (default: half of the machine's, "
+      "or of the cgroup limit)";
   c.stats->add_option("--memory", c.memory, expansionMemory);
 
   c.exportVdb = app.add_subcommand("export", "write the voxels in another format");
   c.exportVdb->add_flag("--vdb", c.vdb, "as an OpenVDB grid")->required();
   c.exportVdb->add_option("input", c.in, "the .svdag file")->required();
   c.exportVdb->add_option("output", c.out, "the .vdb file")->required();
-  c.exportVdb->add_option("--grid-type", c.gridType, "bool (default: what most readers take, OpenVDB's Python module among them) or mask")
+  c.exportVdb
+      ->add_option(
+          "--grid-type", c.gridType,
+          "bool (default: what most readers take, OpenVDB's Python module among them) or mask")
       ->check(CLI::IsMember({"bool", "mask"}));
   c.exportVdb->add_option("--memory", c.memory, expansionMemory);
   c.exportVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
@@ -34,24 +40,38 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
   c.importVdb->add_option("input", c.in, "the .vdb file")->required();
   c.importVdb->add_option("-o,--output", c.out, "the .svdag file")->required();
   c.importVdb->add_option("--grid", c.gridName, "the grid to take (default: the first)");
-  c.importVdb->add_option("--memory", c.memory, "the most memory OpenVDB's reader and the voxels may take (default: half of the machine's, or of the cgroup limit)");
+  c.importVdb->add_option("--memory", c.memory,
+                          "the most memory OpenVDB's reader and the voxels may take (default: half "
+                          "of the machine's, or of the cgroup limit)");
   c.importVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
 }
 
 void addRenderCommand(CLI::App& app, RenderCommand& c) {
-  c.command = app.add_subcommand("render", "a picture of a .svdag file (framed to fit) or of a scene file (.json): camera, size, shading, shadows, ambient occlusion");
-  c.command->add_option("input", c.in, "the .svdag file, or a scene .json (docs/rendering.md)")->required();
-  c.command->add_option("-o,--output", c.out, "the image (.png for people; .exr with depth and normal channels; any OpenImageIO format)")->required();
+  c.command = app.add_subcommand("render",
+                                 "a picture of a .svdag file (framed to fit) or of a scene file "
+                                 "(.json): camera, size, shading, shadows, ambient occlusion");
+  c.command->add_option("input", c.in, "the .svdag file, or a scene .json (docs/rendering.md)")
+      ->required();
+  c.command
+      ->add_option("-o,--output", c.out,
+                   "the image (.png for people; .exr with depth and normal channels; any "
+                   "OpenImageIO format)")
+      ->required();
   c.width = c.command->add_option("--width", c.defaults.width, "pixels (default 1024)");
   c.height = c.command->add_option("--height", c.defaults.height, "pixels (default 1024)");
-  c.azimuth = c.command->add_option("--azimuth", c.defaults.camera.azimuthDegrees, "camera azimuth in degrees around +y (default 35)");
-  c.elevation = c.command->add_option("--elevation", c.defaults.camera.elevationDegrees, "camera elevation in degrees (default 20)");
+  c.azimuth = c.command->add_option("--azimuth", c.defaults.camera.azimuthDegrees,
+                                    "camera azimuth in degrees around +y (default 35)");
+  c.elevation = c.command->add_option("--elevation", c.defaults.camera.elevationDegrees,
+                                      "camera elevation in degrees (default 20)");
   c.lod = c.command->add_option("--lod", c.defaults.lodPixels,
-                                "stop primary rays at cubes no wider than this many pixels (default 0: every ray to its voxel)");
+                                "stop primary rays at cubes no wider than this many pixels "
+                                "(default 0: every ray to its voxel)");
   c.command->add_option("-t,--threads", c.threads, "threads (default: one per core)");
-  c.command->add_option("--layout", c.layout,
-                        "in-place: trace the file where it lies (default); tracing: copy the DAG into the traversal's layout first "
-                        "(faster rays, about 1.6 times the DAG's bytes in memory)")
+  c.command
+      ->add_option("--layout", c.layout,
+                   "in-place: trace the file where it lies (default); tracing: copy the DAG into "
+                   "the traversal's layout first "
+                   "(faster rays, about 1.6 times the DAG's bytes in memory)")
       ->check(CLI::IsMember({"in-place", "tracing"}));
   c.command->add_flag("-f,--force", c.force, "replace the output if it exists");
 }
@@ -106,8 +126,9 @@ std::string siblingExecutable(const std::string& name) {
 void runSiblingInstead(const std::string& name, char** argv) {
   const std::string path = siblingExecutable(name);
   ::execv(path.c_str(), argv);
-  throw Error(ErrorKind::Usage, path + ": cannot run it (" + std::strerror(errno) + "); svodag runs " + name +
-                                    " for this command, and `ninja -C build svodag` builds it beside svodag");
+  throw Error(ErrorKind::Usage,
+              path + ": cannot run it (" + std::strerror(errno) + "); svodag runs " + name +
+                  " for this command, and `ninja -C build svodag` builds it beside svodag");
 }
 
 }  // namespace svodag

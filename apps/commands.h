@@ -30,12 +30,16 @@ struct RenderCommand {
   CLI::App* command = nullptr;
   std::string in, out;
   Scene defaults;
-  CLI::Option *width = nullptr, *height = nullptr, *azimuth = nullptr, *elevation = nullptr, *lod = nullptr;
+  CLI::Option *width = nullptr, *height = nullptr, *azimuth = nullptr, *elevation = nullptr,
+              *lod = nullptr;
   int threads = 0;
   std::string layout = "in-place";
   bool force = false;
   bool chosen() const { return command->parsed(); }
-  bool viewOptionsGiven() const { return width->count() + height->count() + azimuth->count() + elevation->count() + lod->count() > 0; }
+  bool viewOptionsGiven() const {
+    return width->count() + height->count() + azimuth->count() + elevation->count() + lod->count() >
+           0;
+  }
 };
 void addRenderCommand(CLI::App& app, RenderCommand& command);
 

@@ -29,8 +29,10 @@ std::string readToken(const std::string& path) {
   std::string token = text.str();
   token.erase(token.find_last_not_of(" \t\r\n") + 1);
   token.erase(0, token.find_first_not_of(" \t\r\n"));
-  if (token.empty()) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token file is empty");
-  if (token.find_first_of(" \t\r\n") != std::string::npos) throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token has white space in it");
+  if (token.empty())
+    throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token file is empty");
+  if (token.find_first_of(" \t\r\n") != std::string::npos)
+    throw svodag::Error(svodag::ErrorKind::Usage, path + ": the token has white space in it");
   return token;
 }
 
@@ -41,72 +43,110 @@ int main(int argc, char** argv) {
   svodag::service::ServerConfig server;
   svodag::service::RunnerConfig runner;
   std::string tokenFile, maxUpload = "1G", previewMemory = "2G";
-  app.add_option("--root", server.root, "the DAGs (ROOT/ID.svdag); jobs, uploads and work directories live in it too")->required();
-  app.add_option("--inputs", server.inputs, "meshes that POST /v1/builds may name (paths relative to this folder)");
+  app.add_option("--root", server.root,
+                 "the DAGs (ROOT/ID.svdag); jobs, uploads and work directories live in it too")
+      ->required();
+  app.add_option("--inputs", server.inputs,
+                 "meshes that POST /v1/builds may name (paths relative to this folder)");
   app.add_option("--host", server.host, "IPv4 address to listen on (default 127.0.0.1)");
   app.add_option("--port", server.port, "port (default 8080; 0: any free port)");
-  app.add_option("--token-file", tokenFile, "a file holding the bearer token that POST and DELETE need");
+  app.add_option("--token-file", tokenFile,
+                 "a file holding the bearer token that POST and DELETE need");
   app.add_option("--max-builds", runner.maxRunning, "builds at once, the rest queue (default 1)");
-  app.add_option("--max-queued", runner.maxQueued, "builds that may wait to run; past them a build is refused 503 (default 64)");
-  app.add_option("--build-threads", runner.threadsPerBuild, "--threads of each build (default: one per core)");
-  app.add_option("--build-memory", runner.memoryPerBuild, "--memory of each build (default: the build's own)");
+  app.add_option("--max-queued", runner.maxQueued,
+                 "builds that may wait to run; past them a build is refused 503 (default 64)");
+  app.add_option("--build-threads", runner.threadsPerBuild,
+                 "--threads of each build (default: one per core)");
+  app.add_option("--build-memory", runner.memoryPerBuild,
+                 "--memory of each build (default: the build's own)");
   app.add_option("--build-time-limit", runner.timeLimitSeconds,
                  "seconds one build may run before it is killed and its job fails (default " +
-                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildTimeLimitSeconds) + "; 0: no limit)")
+                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildTimeLimitSeconds) +
+                     "; 0: no limit)")
       ->check(CLI::NonNegativeNumber);
   std::string buildMaxDisk;
   app.add_option("--build-max-voxels", runner.maxVoxelsPerBuild,
                  "--max-voxels of each build: past it the job fails (default " +
-                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildMaxVoxels) + "; 0: no limit)");
-  app.add_option("--build-max-disk", buildMaxDisk, "--max-disk of each build's work directory, e.g. 20G (default 64G; 0: no limit)");
+                     std::to_string(svodag::service::RunnerConfig::kDefaultBuildMaxVoxels) +
+                     "; 0: no limit)");
+  app.add_option("--build-max-disk", buildMaxDisk,
+                 "--max-disk of each build's work directory, e.g. 20G (default 64G; 0: no limit)");
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
-  app.add_option("--timeout", server.timeoutSeconds, "seconds a connection may stay idle (default 30)");
-  app.add_option("--max-connections-per-ip", server.maxConnectionsPerIp, "connections at once from one client address (default 32)");
+  app.add_option("--timeout", server.timeoutSeconds,
+                 "seconds a connection may stay idle (default 30)");
+  app.add_option("--max-connections-per-ip", server.maxConnectionsPerIp,
+                 "connections at once from one client address (default 32)");
   app.add_option("--header-timeout", server.headerTimeoutSeconds,
-                 "seconds a request's line and headers may take to arrive, from the connection's opening or the last response (default 10)");
-  app.add_option("--request-timeout", server.requestTimeoutSeconds, "seconds a request's headers and body may take to arrive (default 300)");
-  app.add_flag("--reuse-port", server.reusePort, "share the port with other servers (SO_REUSEPORT: the kernel splits the connections); without it a port in use is an error");
+                 "seconds a request's line and headers may take to arrive, from the connection's "
+                 "opening or the last response (default 10)");
+  app.add_option("--request-timeout", server.requestTimeoutSeconds,
+                 "seconds a request's headers and body may take to arrive (default 300)");
+  app.add_flag("--reuse-port", server.reusePort,
+               "share the port with other servers (SO_REUSEPORT: the kernel splits the "
+               "connections); without it a port in use is an error");
   app.add_option("--threads", server.threads, "HTTP threads (default 2)");
-  app.add_option("--max-previews", server.maxPreviewFiles, "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
+  app.add_option(
+      "--max-previews", server.maxPreviewFiles,
+      "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
   app.add_option("--preview-time-limit", server.previewTimeLimitSeconds,
-                 "seconds one preview's renderer may run before it is killed and the preview fails 500 (default " +
+                 "seconds one preview's renderer may run before it is killed and the preview fails "
+                 "500 (default " +
                      std::to_string(server.previewTimeLimitSeconds) + "; 0: no limit)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--preview-memory", previewMemory, "address space one preview's renderer may take beyond the DAG's bytes (default 2G)");
-  app.add_option("--svodag-render", server.renderBinary, "the svodag-render binary that renders previews (default: the one beside svodag-serve)");
+  app.add_option(
+      "--preview-memory", previewMemory,
+      "address space one preview's renderer may take beyond the DAG's bytes (default 2G)");
+  app.add_option(
+      "--svodag-render", server.renderBinary,
+      "the svodag-render binary that renders previews (default: the one beside svodag-serve)");
   app.add_option("--web", server.webDirectory,
-                 "the browser viewer's files (default: " SVODAG_DATADIR "/svodag/web beside the folder of svodag-serve; "
+                 "the browser viewer's files (default: " SVODAG_DATADIR
+                 "/svodag/web beside the folder of svodag-serve; "
                  "without them GET / and /view/{id} answer 404)");
-  app.add_option("--svodag", runner.svodagBinary, "the svodag binary that builds (default: the one beside svodag-serve)");
+  app.add_option("--svodag", runner.svodagBinary,
+                 "the svodag binary that builds (default: the one beside svodag-serve)");
   CLI11_PARSE(app, argc, argv);
   try {
     std::error_code error;
     server.root = std::filesystem::canonical(server.root, error).string();
-    if (error || !std::filesystem::is_directory(server.root)) throw svodag::Error(svodag::ErrorKind::Usage, "--root: not a directory");
+    if (error || !std::filesystem::is_directory(server.root))
+      throw svodag::Error(svodag::ErrorKind::Usage, "--root: not a directory");
     if (!server.inputs.empty()) {
       server.inputs = std::filesystem::canonical(server.inputs, error).string();
-      if (error || !std::filesystem::is_directory(server.inputs)) throw svodag::Error(svodag::ErrorKind::Usage, "--inputs: not a directory");
+      if (error || !std::filesystem::is_directory(server.inputs))
+        throw svodag::Error(svodag::ErrorKind::Usage, "--inputs: not a directory");
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);
     server.maxUploadBytes = svodag::parseByteSize(maxUpload, "--max-upload");
-    if (!buildMaxDisk.empty()) runner.maxDiskPerBuild = buildMaxDisk == "0" ? 0 : svodag::parseByteSize(buildMaxDisk, "--build-max-disk");
+    if (!buildMaxDisk.empty())
+      runner.maxDiskPerBuild =
+          buildMaxDisk == "0" ? 0 : svodag::parseByteSize(buildMaxDisk, "--build-max-disk");
     server.previewMemoryBytes = svodag::parseByteSize(previewMemory, "--preview-memory");
-    if (server.headerTimeoutSeconds < 1 || server.requestTimeoutSeconds < server.headerTimeoutSeconds)
-      throw svodag::Error(svodag::ErrorKind::Usage, "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
+    if (server.headerTimeoutSeconds < 1 ||
+        server.requestTimeoutSeconds < server.headerTimeoutSeconds)
+      throw svodag::Error(
+          svodag::ErrorKind::Usage,
+          "--header-timeout must be at least 1 and --request-timeout at least --header-timeout");
     runner.root = server.root;
     if (runner.svodagBinary.empty()) runner.svodagBinary = svodag::siblingExecutable("svodag");
     if (::access(runner.svodagBinary.c_str(), X_OK) != 0)
-      throw svodag::Error(svodag::ErrorKind::Usage, runner.svodagBinary + ": cannot run it (give --svodag)");
+      throw svodag::Error(svodag::ErrorKind::Usage,
+                          runner.svodagBinary + ": cannot run it (give --svodag)");
     if (server.webDirectory.empty()) {
       // Installed: PREFIX/bin/svodag-serve and PREFIX/share/svodag/web; the build tree mirrors it.
       const std::filesystem::path web =
-          std::filesystem::path(svodag::siblingExecutable("svodag-serve")).parent_path().parent_path() / SVODAG_DATADIR / "svodag" / "web";
+          std::filesystem::path(svodag::siblingExecutable("svodag-serve"))
+              .parent_path()
+              .parent_path() /
+          SVODAG_DATADIR / "svodag" / "web";
       if (std::filesystem::is_directory(web, error)) server.webDirectory = web.string();
     }
-    if (server.renderBinary.empty()) server.renderBinary = svodag::siblingExecutable("svodag-render");
+    if (server.renderBinary.empty())
+      server.renderBinary = svodag::siblingExecutable("svodag-render");
     if (::access(server.renderBinary.c_str(), X_OK) != 0)
-      throw svodag::Error(svodag::ErrorKind::Usage, server.renderBinary + ": cannot run it (give --svodag-render)");
+      throw svodag::Error(svodag::ErrorKind::Usage,
+                          server.renderBinary + ": cannot run it (give --svodag-render)");
 
     // Signals are taken by sigwait below, not by a handler.
     sigset_t stop;
@@ -125,7 +165,9 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     int signal = 0;
     sigwait(&stop, &signal);
-    std::fprintf(stderr, "svodag-serve: stopping (signal %d); running builds resume at the next start\n", signal);
+    std::fprintf(stderr,
+                 "svodag-serve: stopping (signal %d); running builds resume at the next start\n",
+                 signal);
     jobs.stop();  // first: a build must not end "failed" while the server winds down
     return 0;
   } catch (const svodag::Error& e) {

@@ -22,13 +22,15 @@ namespace {
 
 int runStats(const std::string& path, bool json, uint64_t memoryLimit) {
   const SvdagFile file = SvdagFile::open(path);
-  const DagStats stats = computeStats(file.contents(), path, std::filesystem::temp_directory_path().string(), memoryLimit);
+  const DagStats stats = computeStats(file.contents(), path,
+                                      std::filesystem::temp_directory_path().string(), memoryLimit);
   file.throwIfChanged();
   std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
   return 0;
 }
 
-int runExportVdb(const std::string& in, const std::string& out, VdbGridType type, uint64_t memoryLimit, bool force) {
+int runExportVdb(const std::string& in, const std::string& out, VdbGridType type,
+                 uint64_t memoryLimit, bool force) {
   refuseToReplace(out, force);
   const SvdagFile file = SvdagFile::open(in);
   checkExpansionFits(in, "export", exportVdbBytes(file.contents().dag, type), memoryLimit);
@@ -38,15 +40,17 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
   return 0;
 }
 
-int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName, uint64_t memoryLimit, bool force) {
+int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName,
+                 uint64_t memoryLimit, bool force) {
   refuseToReplace(out, force);
   // OpenVDB opens the file by its path: checked here first, so that a FIFO
   // or a device is refused rather than waited on or read forever.
   { const InputFile input(in); }
-  const ImportedVolume volume =
-      importVdb(in, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName), memoryLimit);
+  const ImportedVolume volume = importVdb(
+      in, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName), memoryLimit);
   const uint64_t voxels = writeImportedVolume(volume, in, out);
-  std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(), static_cast<unsigned long long>(voxels), in.c_str());
+  std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(),
+               static_cast<unsigned long long>(voxels), in.c_str());
   return 0;
 }
 
@@ -60,9 +64,11 @@ int main(int argc, char** argv) {
   addVdbCommands(app, c);
   if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
   try {
-    const uint64_t memoryLimit = c.memory.empty() ? defaultMemoryBudget() : parseByteSize(c.memory, "--memory");
+    const uint64_t memoryLimit =
+        c.memory.empty() ? defaultMemoryBudget() : parseByteSize(c.memory, "--memory");
     if (*c.stats) return runStats(c.path, c.json, memoryLimit);
-    if (*c.exportVdb) return runExportVdb(c.in, c.out, parseVdbGridType(c.gridType), memoryLimit, c.force);
+    if (*c.exportVdb)
+      return runExportVdb(c.in, c.out, parseVdbGridType(c.gridType), memoryLimit, c.force);
     return runImportVdb(c.in, c.out, c.gridName, memoryLimit, c.force);
   } catch (...) {
     return reportFailure();

@@ -27,11 +27,16 @@ struct CrashSchedule {
     if (colon == std::string::npos) return;
     name = text.substr(0, colon);
     const size_t second = text.find(':', colon + 1);
-    at = std::atoll(text.substr(colon + 1, second == std::string::npos ? std::string::npos : second - colon - 1).c_str());
+    at = std::atoll(
+        text.substr(colon + 1, second == std::string::npos ? std::string::npos : second - colon - 1)
+            .c_str());
     const std::string modeName = second == std::string::npos ? "kill" : text.substr(second + 1);
-    if (modeName == "stop") mode = CrashMode::Stop;
-    else if (modeName == "throw") mode = CrashMode::Throw;
-    else if (modeName != "kill") at = 0;  // a mode this build does not know: never act
+    if (modeName == "stop")
+      mode = CrashMode::Stop;
+    else if (modeName == "throw")
+      mode = CrashMode::Throw;
+    else if (modeName != "kill")
+      at = 0;  // a mode this build does not know: never act
   }
 };
 
@@ -47,9 +52,14 @@ void crashPoint(const char* name) {
   if (s.at <= 0 || s.name != name) return;
   if (s.calls.fetch_add(1) + 1 != s.at) return;
   switch (s.mode) {
-    case CrashMode::Kill: ::raise(SIGKILL); break;
-    case CrashMode::Stop: ::raise(SIGSTOP); break;
-    case CrashMode::Throw: throw std::runtime_error(std::string("crash point ") + name);
+    case CrashMode::Kill:
+      ::raise(SIGKILL);
+      break;
+    case CrashMode::Stop:
+      ::raise(SIGSTOP);
+      break;
+    case CrashMode::Throw:
+      throw std::runtime_error(std::string("crash point ") + name);
   }
 }
 

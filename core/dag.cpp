@@ -41,7 +41,8 @@ TreeCounts countTree(const DagView& dag) {
   for (int l = 0; l + 1 < dag.levelCount(); ++l) {
     auto words = dag.interior[l];
     const bool childIsLeaf = l + 2 == dag.levelCount();
-    std::vector<uint64_t> childPaths(childIsLeaf ? dag.leaves.size() : dag.interior[l + 1].size(), 0);
+    std::vector<uint64_t> childPaths(childIsLeaf ? dag.leaves.size() : dag.interior[l + 1].size(),
+                                     0);
     uint64_t levelNodes = 0;
     for (size_t at = 0; at < words.size();) {
       const int children = std::popcount(childMaskOf(words[at]));
@@ -63,7 +64,8 @@ TreeCounts countTree(const DagView& dag) {
 
 namespace {
 
-void decodeNode(const DagView& dag, int level, uint64_t ref, uint64_t key, std::vector<Brick>& out) {
+void decodeNode(const DagView& dag, int level, uint64_t ref, uint64_t key,
+                std::vector<Brick>& out) {
   if (level == dag.levelCount() - 1) {
     out.push_back({key, dag.leaves[ref]});
     return;
@@ -72,7 +74,8 @@ void decodeNode(const DagView& dag, int level, uint64_t ref, uint64_t key, std::
   const uint32_t mask = childMaskOf(words[ref]);
   int slot = 0;
   for (int octant = 0; octant < 8; ++octant)
-    if (mask >> octant & 1) decodeNode(dag, level + 1, words[ref + 1 + slot++], key << 3 | octant, out);
+    if (mask >> octant & 1)
+      decodeNode(dag, level + 1, words[ref + 1 + slot++], key << 3 | octant, out);
 }
 
 }  // namespace
@@ -111,7 +114,9 @@ Svo svoOfDag(const DagView& dag) {
     for (const uint32_t ref : level) {
       const uint32_t mask = childMaskOf(words[ref]);
       const uint64_t first = last ? svo.leaves.size() : next.size();
-      if (first > UINT32_MAX) throw Error(ErrorKind::Usage, "octree level " + std::to_string(l + 1) + " exceeds 2^32 nodes");
+      if (first > UINT32_MAX)
+        throw Error(ErrorKind::Usage,
+                    "octree level " + std::to_string(l + 1) + " exceeds 2^32 nodes");
       nodes.push_back({uint32_t(first), uint8_t(mask)});
       for (int i = 0, count = std::popcount(mask); i < count; ++i) {
         if (last)
@@ -131,8 +136,10 @@ void checkDecodableInMemory(const DagView& dag, const std::string& what, double 
   const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
   const double needed = bricks * bytesPerBrick;
   if (needed > 0.5 * memory)
-    throw Error(ErrorKind::Usage, what + ": its " + std::to_string(uint64_t(bricks)) + " bricks would need " +
-                                      std::to_string(uint64_t(needed / (1 << 30))) + " GiB to decode, more than half of this machine's " +
+    throw Error(ErrorKind::Usage, what + ": its " + std::to_string(uint64_t(bricks)) +
+                                      " bricks would need " +
+                                      std::to_string(uint64_t(needed / (1 << 30))) +
+                                      " GiB to decode, more than half of this machine's " +
                                       std::to_string(uint64_t(memory / (1 << 30))) + " GiB");
 }
 
@@ -144,16 +151,20 @@ std::string findMinimalityFault(const DagView& dag) {
 
   for (int l = 0; l + 1 < levels; ++l) {
     auto words = dag.interior[l];
-    if (l == 0 && interiorNodeCount(words) != 1) return "level 0: the root level must hold exactly one node";
+    if (l == 0 && interiorNodeCount(words) != 1)
+      return "level 0: the root level must hold exactly one node";
     std::span<const uint32_t> previous;
     uint64_t index = 0;
     for (size_t at = 0; at < words.size(); ++index) {
       const size_t length = 1 + std::popcount(childMaskOf(words[at]));
       std::span<const uint32_t> node = words.subspan(at, length);
-      if (childMaskOf(node[0]) == 0) return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is empty";
-      if (index > 0 && !std::lexicographical_compare(previous.begin(), previous.end(), node.begin(), node.end()))
-        return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is not after node " +
-               std::to_string(index - 1) + " (levels must be sorted and hold no two equal nodes)";
+      if (childMaskOf(node[0]) == 0)
+        return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is empty";
+      if (index > 0 &&
+          !std::lexicographical_compare(previous.begin(), previous.end(), node.begin(), node.end()))
+        return "level " + std::to_string(l) + ": node " + std::to_string(index) +
+               " is not after node " + std::to_string(index - 1) +
+               " (levels must be sorted and hold no two equal nodes)";
       for (size_t c = 1; c < length; ++c) referenced[l + 1][node[c]] = true;
       previous = node;
       at += length;
@@ -162,20 +173,23 @@ std::string findMinimalityFault(const DagView& dag) {
   for (size_t i = 0; i < dag.leaves.size(); ++i) {
     if (dag.leaves[i] == 0) return "leaf level: leaf " + std::to_string(i) + " is empty";
     if (i > 0 && dag.leaves[i - 1] >= dag.leaves[i])
-      return "leaf level: leaf " + std::to_string(i) + " is not after leaf " + std::to_string(i - 1) +
-             " (levels must be sorted and hold no two equal nodes)";
+      return "leaf level: leaf " + std::to_string(i) + " is not after leaf " +
+             std::to_string(i - 1) + " (levels must be sorted and hold no two equal nodes)";
   }
   for (int l = 1; l < levels; ++l) {
     const bool leafLevel = l == levels - 1;
     uint64_t index = 0;
     if (leafLevel) {
       for (size_t i = 0; i < dag.leaves.size(); ++i)
-        if (!referenced[l][i]) return "leaf level: leaf " + std::to_string(i) + " is never referenced";
+        if (!referenced[l][i])
+          return "leaf level: leaf " + std::to_string(i) + " is never referenced";
     } else {
       auto words = dag.interior[l];
-      for (size_t at = 0; at < words.size(); at += 1 + std::popcount(childMaskOf(words[at])), ++index)
+      for (size_t at = 0; at < words.size();
+           at += 1 + std::popcount(childMaskOf(words[at])), ++index)
         if (!referenced[l][at])
-          return "level " + std::to_string(l) + ": node " + std::to_string(index) + " is never referenced";
+          return "level " + std::to_string(l) + ": node " + std::to_string(index) +
+                 " is never referenced";
     }
   }
   return {};

@@ -32,7 +32,8 @@ class NodeTable {
     for (size_t slot = hash_(node) & mask;; slot = (slot + 1) & mask) {
       const uint32_t id = slots_[slot];
       if (id == kEmpty) {
-        if (starts_.size() >= UINT32_MAX - 1) throw Error(ErrorKind::Usage, "a DAG level exceeds 2^32 nodes");
+        if (starts_.size() >= UINT32_MAX - 1)
+          throw Error(ErrorKind::Usage, "a DAG level exceeds 2^32 nodes");
         slots_[slot] = static_cast<uint32_t>(starts_.size());
         starts_.push_back(words_.size());
         words_.insert(words_.end(), node.begin(), node.end());
@@ -60,7 +61,8 @@ class NodeTable {
 // The canonical order of `count` distinct nodes under `less`: order[r] is the
 // node of rank r, and rank[order[r]] == r.
 template <class Less>
-void sortDistinct(size_t count, Less less, std::vector<uint32_t>& order, std::vector<uint32_t>& rank) {
+void sortDistinct(size_t count, Less less, std::vector<uint32_t>& order,
+                  std::vector<uint32_t>& rank) {
   order.resize(count);
   std::iota(order.begin(), order.end(), 0u);
   std::sort(order.begin(), order.end(), less);
@@ -83,12 +85,16 @@ Dag reduceToDag(const Svo& svo, NodeHash hash) {
     NodeTable table(svo.leaves.size(), hash);
     std::vector<uint32_t> ids(svo.leaves.size());
     for (size_t i = 0; i < svo.leaves.size(); ++i) {
-      const uint32_t halves[2] = {static_cast<uint32_t>(svo.leaves[i]), static_cast<uint32_t>(svo.leaves[i] >> 32)};
+      const uint32_t halves[2] = {static_cast<uint32_t>(svo.leaves[i]),
+                                  static_cast<uint32_t>(svo.leaves[i] >> 32)};
       ids[i] = table.intern(halves);
     }
     std::vector<uint64_t> distinct(table.size());
-    for (uint32_t id = 0; id < table.size(); ++id) distinct[id] = uint64_t{table.content(id)[1]} << 32 | table.content(id)[0];
-    sortDistinct(distinct.size(), [&](uint32_t a, uint32_t b) { return distinct[a] < distinct[b]; }, order, rank);
+    for (uint32_t id = 0; id < table.size(); ++id)
+      distinct[id] = uint64_t{table.content(id)[1]} << 32 | table.content(id)[0];
+    sortDistinct(
+        distinct.size(), [&](uint32_t a, uint32_t b) { return distinct[a] < distinct[b]; }, order,
+        rank);
     dag.leaves.resize(distinct.size());
     for (uint32_t r = 0; r < order.size(); ++r) dag.leaves[r] = distinct[order[r]];
     childRank.resize(svo.leaves.size());
@@ -113,15 +119,19 @@ Dag reduceToDag(const Svo& svo, NodeHash hash) {
     }
     // Sorting by child rank equals sorting by child reference: the child
     // level is already in canonical order and its offsets grow with rank.
-    sortDistinct(table.size(), [&](uint32_t a, uint32_t b) {
-      auto ca = table.content(a), cb = table.content(b);
-      return std::lexicographical_compare(ca.begin(), ca.end(), cb.begin(), cb.end());
-    }, order, rank);
+    sortDistinct(
+        table.size(),
+        [&](uint32_t a, uint32_t b) {
+          auto ca = table.content(a), cb = table.content(b);
+          return std::lexicographical_compare(ca.begin(), ca.end(), cb.begin(), cb.end());
+        },
+        order, rank);
     std::vector<uint32_t>& words = dag.interior[l];
     std::vector<uint32_t> offset(order.size());
     for (uint32_t r = 0; r < order.size(); ++r) {
       auto c = table.content(order[r]);
-      if (words.size() > UINT32_MAX - 9) throw Error(ErrorKind::Usage, "DAG level " + std::to_string(l) + " exceeds 2^32 words");
+      if (words.size() > UINT32_MAX - 9)
+        throw Error(ErrorKind::Usage, "DAG level " + std::to_string(l) + " exceeds 2^32 words");
       offset[r] = static_cast<uint32_t>(words.size());
       words.push_back(c[0]);
       for (size_t k = 1; k < c.size(); ++k) words.push_back(childOffset[c[k]]);

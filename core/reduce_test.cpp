@@ -75,7 +75,8 @@ TEST(Reduce, MergesRepeatedSubtrees) {
   std::vector<uint64_t> keys;
   for (uint32_t ox = 0; ox < 2; ++ox)
     for (uint32_t oy = 0; oy < 2; ++oy)
-      for (uint32_t oz = 0; oz < 2; ++oz) keys.push_back(mortonEncode({ox * 4 + 1, oy * 4 + 2, oz * 4 + 3}));
+      for (uint32_t oz = 0; oz < 2; ++oz)
+        keys.push_back(mortonEncode({ox * 4 + 1, oy * 4 + 2, oz * 4 + 3}));
   const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(3, keys)));
   EXPECT_EQ(dagNodesPerLevel(dag.view()), (std::vector<uint64_t>{1, 1}));
   EXPECT_EQ(dag.interior[0], (std::vector<uint32_t>{0xff, 0, 0, 0, 0, 0, 0, 0, 0}));
@@ -97,7 +98,8 @@ TEST(Reduce, LevelsAreSortedStrictly) {
   for (const auto& words : dag.interior) {
     std::vector<std::vector<uint32_t>> nodes;
     for (size_t at = 0; at < words.size(); at += 1 + std::popcount(words[at] & 0xff))
-      nodes.emplace_back(words.begin() + at, words.begin() + at + 1 + std::popcount(words[at] & 0xff));
+      nodes.emplace_back(words.begin() + at,
+                         words.begin() + at + 1 + std::popcount(words[at] & 0xff));
     for (size_t i = 1; i < nodes.size(); ++i) EXPECT_LT(nodes[i - 1], nodes[i]);
   }
 }
@@ -107,7 +109,8 @@ TEST(Reduce, MinimalityFaultsAreFound) {
   ASSERT_GE(dag.leaves.size(), 3u);
   Dag unsorted = dag;
   std::swap(unsorted.leaves[0], unsorted.leaves[1]);
-  EXPECT_NE(findMinimalityFault(unsorted.view()).find("leaf 1 is not after leaf 0"), std::string::npos);
+  EXPECT_NE(findMinimalityFault(unsorted.view()).find("leaf 1 is not after leaf 0"),
+            std::string::npos);
   Dag unreferenced = dag;
   ASSERT_LT(dag.leaves.back(), ~uint64_t{0});
   unreferenced.leaves.push_back(~uint64_t{0});  // larger than every mask in use, so still sorted

@@ -26,8 +26,12 @@ Svo buildSvo(const VoxelSet& set) {
     for (size_t i = 0; i < keys.size(); ++i) {
       const uint64_t parent = keys[i] >> 3;
       if (parentKeys.empty() || parentKeys.back() != parent) {
-        if (i > UINT32_MAX) throw Error(ErrorKind::Usage, "octree level " + std::to_string(l + 1) + " exceeds 2^32 nodes");
-        if (level.size() == UINT32_MAX) throw Error(ErrorKind::Usage, "octree level " + std::to_string(l) + " exceeds 2^32 nodes");
+        if (i > UINT32_MAX)
+          throw Error(ErrorKind::Usage,
+                      "octree level " + std::to_string(l + 1) + " exceeds 2^32 nodes");
+        if (level.size() == UINT32_MAX)
+          throw Error(ErrorKind::Usage,
+                      "octree level " + std::to_string(l) + " exceeds 2^32 nodes");
         parentKeys.push_back(parent);
         level.push_back({static_cast<uint32_t>(i), 0});
       }

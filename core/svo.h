@@ -18,8 +18,9 @@ struct SvoNode {
 
 struct Svo {
   int depth = kMinDepth;
-  std::vector<std::vector<SvoNode>> interior;  // depth-2 levels, root first; all empty for no voxels
-  std::vector<uint64_t> leaves;                // brick masks, Morton order
+  std::vector<std::vector<SvoNode>>
+      interior;                  // depth-2 levels, root first; all empty for no voxels
+  std::vector<uint64_t> leaves;  // brick masks, Morton order
 
   int levelCount() const { return static_cast<int>(interior.size()) + 1; }
 };

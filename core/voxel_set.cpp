@@ -16,13 +16,15 @@ uint64_t VoxelSet::voxelCount() const {
 void checkCanonical(const VoxelSet& set, const std::string& what) {
   if (set.depth < kMinDepth || set.depth > kMaxDepth)
     throw Error(ErrorKind::Internal, what + ": depth " + std::to_string(set.depth) + " outside [" +
-                                         std::to_string(kMinDepth) + ", " + std::to_string(kMaxDepth) + "]");
+                                         std::to_string(kMinDepth) + ", " +
+                                         std::to_string(kMaxDepth) + "]");
   const uint64_t keyLimit = uint64_t{1} << (3 * (set.depth - kBrickLog2));
   for (size_t i = 0; i < set.bricks.size(); ++i) {
     const Brick& b = set.bricks[i];
     if (b.mask == 0 || b.key >= keyLimit || (i > 0 && set.bricks[i - 1].key >= b.key))
-      throw Error(ErrorKind::Internal, what + ": brick " + std::to_string(i) +
-                                           " breaks the canonical form (sorted, unique, non-empty, in the grid)");
+      throw Error(ErrorKind::Internal,
+                  what + ": brick " + std::to_string(i) +
+                      " breaks the canonical form (sorted, unique, non-empty, in the grid)");
   }
 }
 

@@ -54,7 +54,8 @@ TEST(Svo, RoundTripsAndIsBreadthFirst) {
       EXPECT_EQ(n.firstChild, expectedFirst);
       expectedFirst += std::popcount(n.childMask);
     }
-    EXPECT_EQ(expectedFirst, l + 2 < svo.levelCount() ? svo.interior[l + 1].size() : svo.leaves.size());
+    EXPECT_EQ(expectedFirst,
+              l + 2 < svo.levelCount() ? svo.interior[l + 1].size() : svo.leaves.size());
   }
 }
 

@@ -32,8 +32,8 @@ namespace svodag {
 
 enum class Encoding { PointerSvo, MaskPointerSvo, BreadthFirstSvo, MaskPointerDag };
 
-inline constexpr Encoding kAllEncodings[] = {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo,
-                                             Encoding::MaskPointerDag};
+inline constexpr Encoding kAllEncodings[] = {Encoding::PointerSvo, Encoding::MaskPointerSvo,
+                                             Encoding::BreadthFirstSvo, Encoding::MaskPointerDag};
 
 std::string encodingName(Encoding e);  // "pointer SVO", ...
 std::string encodingKey(Encoding e);   // "pointer_svo", ... (JSON keys)
@@ -70,6 +70,7 @@ std::vector<MaskPointerDagLevel> maskPointerDagLevels(std::span<const uint8_t> b
 // The levels of a mask-pointer DAG encoding in place, as a DagView over
 // `bytes` (which must outlive it); the leaves, when they do not lie 8-byte
 // aligned in memory, copied into `alignedLeaves`. Checks as above only.
-DagView viewMaskPointerDag(std::span<const uint8_t> bytes, int depth, std::vector<uint64_t>& alignedLeaves);
+DagView viewMaskPointerDag(std::span<const uint8_t> bytes, int depth,
+                           std::vector<uint64_t>& alignedLeaves);
 
 }  // namespace svodag

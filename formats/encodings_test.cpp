@@ -17,10 +17,14 @@ namespace {
 std::vector<uint8_t> encodeWith(Encoding e, const VoxelSet& set) {
   const Svo svo = buildSvo(set);
   switch (e) {
-    case Encoding::PointerSvo: return encodePointerSvo(svo);
-    case Encoding::MaskPointerSvo: return encodeMaskPointerSvo(svo);
-    case Encoding::BreadthFirstSvo: return encodeBreadthFirstSvo(svo);
-    case Encoding::MaskPointerDag: return encodeMaskPointerDag(reduceToDag(svo).view());
+    case Encoding::PointerSvo:
+      return encodePointerSvo(svo);
+    case Encoding::MaskPointerSvo:
+      return encodeMaskPointerSvo(svo);
+    case Encoding::BreadthFirstSvo:
+      return encodeBreadthFirstSvo(svo);
+    case Encoding::MaskPointerDag:
+      return encodeMaskPointerDag(reduceToDag(svo).view());
   }
   return {};
 }
@@ -31,7 +35,9 @@ TEST(Encodings, EachDecodesToExactlyTheVoxelsItEncoded) {
   for (int depth : {3, 5, 8}) {
     for (uint64_t seed = 1; seed <= 3; ++seed) {
       const VoxelSet set = testing::randomSurfaceVoxels(depth, seed);
-      for (Encoding e : kAllEncodings) EXPECT_EQ(decode(e, encodeWith(e, set), depth), set) << encodingName(e) << " depth " << depth;
+      for (Encoding e : kAllEncodings)
+        EXPECT_EQ(decode(e, encodeWith(e, set), depth), set)
+            << encodingName(e) << " depth " << depth;
     }
   }
 }
@@ -52,7 +58,8 @@ TEST(Encodings, SizesFollowTheLayouts) {
   const Dag dag = reduceToDag(svo);
   uint64_t words = 0;
   for (const auto& level : dag.interior) words += level.size();
-  EXPECT_EQ(encodeMaskPointerDag(dag.view()).size(), 4 + 4 * uint64_t(dag.view().levelCount()) + 4 * words + 8 * dag.leaves.size());
+  EXPECT_EQ(encodeMaskPointerDag(dag.view()).size(),
+            4 + 4 * uint64_t(dag.view().levelCount()) + 4 * words + 8 * dag.leaves.size());
 }
 
 TEST(Encodings, EmptySetEncodesToNothing) {
@@ -85,7 +92,8 @@ TEST(EncodingLayout, TheFormatExampleHasEachFieldWhereTheLayoutSays) {
     const std::vector<uint8_t> b = encodeWith(Encoding::PointerSvo, set);
     ASSERT_EQ(b.size(), L::bytes(1, 2));
     EXPECT_EQ(b.size(), 48u);
-    for (int octant = 1; octant < 7; ++octant) EXPECT_EQ(load<L::Word>(b.data() + L::childAt(0, octant)), L::kNoChild);
+    for (int octant = 1; octant < 7; ++octant)
+      EXPECT_EQ(load<L::Word>(b.data() + L::childAt(0, octant)), L::kNoChild);
     EXPECT_EQ(load<L::Word>(b.data() + L::childAt(0, 0)), 8u);
     EXPECT_EQ(load<L::Word>(b.data() + L::childAt(0, 7)), 10u);
     EXPECT_EQ(load<encoding::LeafMask>(b.data() + L::leafAt(8)), 1u);

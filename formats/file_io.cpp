@@ -19,7 +19,8 @@
 
 namespace svodag {
 
-void throwIoError(const std::string& where, const std::string& action, int err, std::string_view whenDiskFull) {
+void throwIoError(const std::string& where, const std::string& action, int err,
+                  std::string_view whenDiskFull) {
   std::string message = where + ": " + action + ": " + std::strerror(err);
   if (err == ENOSPC && !whenDiskFull.empty()) message += " (" + std::string(whenDiskFull) + ")";
   throw Error(ErrorKind::Io, message);
@@ -41,7 +42,9 @@ const char* fileKind(mode_t mode) {
   throw Error(ErrorKind::Io, path + ": not a regular file (" + fileKind(mode) + ")");
 }
 
-int64_t mtimeNsOf(const struct stat& st) { return int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec; }
+int64_t mtimeNsOf(const struct stat& st) {
+  return int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
+}
 
 }  // namespace
 
@@ -50,7 +53,8 @@ int openRegularFile(const std::string& path, struct stat& st) {
   if (fd < 0) {
     const int err = errno;
     // A socket cannot be opened at all (ENXIO): say what it is.
-    if (err == ENXIO && ::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) refuseNonRegular(path, st.st_mode);
+    if (err == ENXIO && ::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
+      refuseNonRegular(path, st.st_mode);
     throwIoError(path, "cannot open for reading", err);
   }
   if (::fstat(fd, &st) != 0) {
@@ -72,7 +76,7 @@ int openRegularFile(const std::string& path, struct stat& st) {
 }
 
 InputFile::InputFile(std::string path) : path_(std::move(path)) {
-  struct stat st{};
+  struct stat st {};
   fd_ = openRegularFile(path_, st);
   bytes_ = uint64_t(st.st_size);
   mtimeNs_ = mtimeNsOf(st);
@@ -98,32 +102,40 @@ InputFile::~InputFile() {
 }
 
 uint64_t InputFile::checksum() const {
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(), XXH3_freeState);
+  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
+                                                                        XXH3_freeState);
   XXH3_64bits_reset(state.get());
-  readDescriptorInChunks(fd_, path_, [&](const char* data, size_t bytes) { XXH3_64bits_update(state.get(), data, bytes); });
+  readDescriptorInChunks(fd_, path_, [&](const char* data, size_t bytes) {
+    XXH3_64bits_update(state.get(), data, bytes);
+  });
   const uint64_t sum = XXH3_64bits_digest(state.get());
   if (!firstChecksum_) firstChecksum_ = sum;
   return sum;
 }
 
 std::string InputFile::changeSinceOpened() const {
-  struct stat now{};
-  if (::fstat(fd_, &now) != 0) return std::string("cannot read its status: ") + std::strerror(errno);
+  struct stat now {};
+  if (::fstat(fd_, &now) != 0)
+    return std::string("cannot read its status: ") + std::strerror(errno);
   if (uint64_t(now.st_size) != bytes_)
-    return "its size changed from " + std::to_string(bytes_) + " to " + std::to_string(uint64_t(now.st_size)) + " bytes";
+    return "its size changed from " + std::to_string(bytes_) + " to " +
+           std::to_string(uint64_t(now.st_size)) + " bytes";
   if (mtimeNsOf(now) != mtimeNs_) return "it was modified";
-  struct stat atPath{};
+  struct stat atPath {};
   if (::stat(path_.c_str(), &atPath) != 0) return "it was removed or renamed";
-  if (uint64_t(atPath.st_dev) != device_ || uint64_t(atPath.st_ino) != inode_) return "it was replaced: its path names another file now";
+  if (uint64_t(atPath.st_dev) != device_ || uint64_t(atPath.st_ino) != inode_)
+    return "it was replaced: its path names another file now";
   // Written in place with its size and time kept: only its bytes tell.
   if (firstChecksum_) {
     const uint64_t first = *firstChecksum_;
-    if (const uint64_t now = checksum(); now != first) return "its bytes changed: XXH3 " + hex64(first) + " when opened, " + hex64(now) + " now";
+    if (const uint64_t now = checksum(); now != first)
+      return "its bytes changed: XXH3 " + hex64(first) + " when opened, " + hex64(now) + " now";
   }
   return "";
 }
 
-uint64_t readDescriptorInChunks(int fd, const std::string& path, const std::function<void(const char*, size_t)>& use) {
+uint64_t readDescriptorInChunks(int fd, const std::string& path,
+                                const std::function<void(const char*, size_t)>& use) {
   std::vector<char> buffer(size_t{1} << 20);
   uint64_t offset = 0;
   for (;;) {
@@ -137,7 +149,8 @@ uint64_t readDescriptorInChunks(int fd, const std::string& path, const std::func
   return offset;
 }
 
-uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use) {
+uint64_t readFileInChunks(const std::string& path,
+                          const std::function<void(const char*, size_t)>& use) {
   const InputFile file(path);
   return readDescriptorInChunks(file.fd(), path, use);
 }
@@ -150,17 +163,21 @@ void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, ui
     const ssize_t n = ::pread(fd, p + done, bytes - done, off_t(offset + done));
     if (n < 0 && errno == EINTR) continue;
     if (n < 0) throwIoError(path, "read failed at byte " + std::to_string(offset + done), errno);
-    if (n == 0) throw Error(ErrorKind::Format, path + ": truncated at byte " + std::to_string(offset + done));
+    if (n == 0)
+      throw Error(ErrorKind::Format, path + ": truncated at byte " + std::to_string(offset + done));
     done += size_t(n);
   }
 }
 
-void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset) {
+void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes,
+                    uint64_t offset) {
   const auto* p = static_cast<const uint8_t*>(data);
   for (size_t done = 0; done < bytes;) {
     const ssize_t n = ::pwrite(fd, p + done, bytes - done, off_t(offset + done));
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throwIoError(path, "write failed at byte " + std::to_string(offset + done), n < 0 ? errno : ENOSPC);
+    if (n <= 0)
+      throwIoError(path, "write failed at byte " + std::to_string(offset + done),
+                   n < 0 ? errno : ENOSPC);
     done += size_t(n);
   }
 }
@@ -181,7 +198,8 @@ int removeStaleTemporaries(const std::string& directory, const std::string& pref
   const std::string thisHost = mine.substr(5, mine.rfind('-') - 5);
   int removed = 0;
   std::error_code error;
-  for (const auto& entry : std::filesystem::directory_iterator(directory.empty() ? "." : directory, error)) {
+  for (const auto& entry :
+       std::filesystem::directory_iterator(directory.empty() ? "." : directory, error)) {
     const std::string name = entry.path().filename().string();
     const size_t mark = name.rfind(".tmp-");
     if (mark == std::string::npos || name.compare(0, prefix.size(), prefix) != 0) continue;
@@ -190,8 +208,10 @@ int removeStaleTemporaries(const std::string& directory, const std::string& pref
     const size_t dash = tail.rfind('-');
     if (dash == std::string::npos || tail.substr(0, dash) != thisHost) continue;
     const std::string pid = tail.substr(dash + 1);
-    if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos) continue;
-    if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH) continue;  // its writer may still run
+    if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH)
+      continue;  // its writer may still run
     std::error_code ignored;
     if (std::filesystem::remove(entry.path(), ignored)) ++removed;
   }
@@ -205,7 +225,8 @@ constexpr std::string_view kDiskFull = "the disk is full; nothing was replaced";
 
 }  // namespace
 
-AtomicFileWriter::AtomicFileWriter(std::string path, bool flushToDisk) : path_(std::move(path)), flushToDisk_(flushToDisk) {
+AtomicFileWriter::AtomicFileWriter(std::string path, bool flushToDisk)
+    : path_(std::move(path)), flushToDisk_(flushToDisk) {
   temporaryPath_ = path_ + temporarySuffix();
   fd_ = ::open(temporaryPath_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) throwIoError(temporaryPath_, "cannot create", errno, kDiskFull);
@@ -234,16 +255,19 @@ void AtomicFileWriter::write(const void* data, size_t bytes) {
 
 void AtomicFileWriter::padTo(uint64_t offset) {
   static const char zeros[64] = {};
-  while (written_ < offset) write(zeros, static_cast<size_t>(std::min<uint64_t>(sizeof zeros, offset - written_)));
+  while (written_ < offset)
+    write(zeros, static_cast<size_t>(std::min<uint64_t>(sizeof zeros, offset - written_)));
 }
 
 void AtomicFileWriter::overwrite(uint64_t offset, const void* data, size_t bytes) {
-  if (offset + bytes > written_) throw Error(ErrorKind::Internal, path_ + ": overwrite past what was written");
+  if (offset + bytes > written_)
+    throw Error(ErrorKind::Internal, path_ + ": overwrite past what was written");
   writeExactlyAt(fd_, path_, data, bytes, offset);
 }
 
 void AtomicFileWriter::commit() {
-  if (flushToDisk_ && ::fsync(fd_) != 0) throwIoError(path_, "flush to disk failed", errno, kDiskFull);
+  if (flushToDisk_ && ::fsync(fd_) != 0)
+    throwIoError(path_, "flush to disk failed", errno, kDiskFull);
   if (::close(fd_) != 0) {
     fd_ = -1;
     ::unlink(temporaryPath_.c_str());
@@ -272,7 +296,8 @@ std::string hex64(uint64_t value) {
 }
 
 uint64_t parseHex64(const std::string& text, const std::string& what) {
-  if (text.empty() || text.size() > 16 || text.find_first_not_of("0123456789abcdef") != std::string::npos)
+  if (text.empty() || text.size() > 16 ||
+      text.find_first_not_of("0123456789abcdef") != std::string::npos)
     throw Error(ErrorKind::Format, what + ": expected 16 hex digits, found '" + text + "'");
   return std::stoull(text, nullptr, 16);
 }

@@ -60,10 +60,12 @@ class InputFile {
 
 // Reads a whole file front to back in 1 MiB chunks, calling `use` on each;
 // returns the bytes read. Errors name the file and the byte.
-uint64_t readFileInChunks(const std::string& path, const std::function<void(const char*, size_t)>& use);
+uint64_t readFileInChunks(const std::string& path,
+                          const std::function<void(const char*, size_t)>& use);
 // The same through an open descriptor, from its first byte (pread: the
 // descriptor's offset is neither used nor moved); `path` names it in errors.
-uint64_t readDescriptorInChunks(int fd, const std::string& path, const std::function<void(const char*, size_t)>& use);
+uint64_t readDescriptorInChunks(int fd, const std::string& path,
+                                const std::function<void(const char*, size_t)>& use);
 
 // XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);
@@ -76,7 +78,8 @@ uint64_t parseHex64(const std::string& text, const std::string& what);
 // pread / pwrite of exactly `bytes` at `offset`, or Error(Io) naming `path`
 // and the byte (a read past the end is an error too).
 void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset);
-void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes, uint64_t offset);
+void writeExactlyAt(int fd, const std::string& path, const void* data, size_t bytes,
+                    uint64_t offset);
 
 // Removes the temporary files that writers killed mid-write left in
 // `directory` ("NAME.tmp-PID" whose process is gone); only names starting

@@ -26,7 +26,8 @@ struct Slot {
   std::atomic<uint64_t> generation{0};
   std::atomic<bool> faulted{false};
 };
-constexpr int kSlots = 16384;  // mappings open at once; a build holds a few, the server one per request in flight
+constexpr int kSlots =
+    16384;  // mappings open at once; a build holds a few, the server one per request in flight
 Slot slots[kSlots];
 std::atomic<int> slotsInUse{0};  // high-water mark: the handler looks at [0, slotsInUse)
 std::mutex registryMutex;
@@ -70,7 +71,8 @@ void onSigbus(int signal, siginfo_t* info, void* context) {
       // Zero pages from here to the end of the mapping; the read that
       // faulted is retried on them when the handler returns.
       const int savedErrno = errno;
-      void* zeros = ::mmap(reinterpret_cast<void*>(page), end - page, PROT_READ, MAP_PRIVATE | MAP_ANONYMOUS | MAP_FIXED, -1, 0);
+      void* zeros = ::mmap(reinterpret_cast<void*>(page), end - page, PROT_READ,
+                           MAP_PRIVATE | MAP_ANONYMOUS | MAP_FIXED, -1, 0);
       errno = savedErrno;
       if (zeros == MAP_FAILED) break;
       slots[i].faulted.store(true, std::memory_order_release);
@@ -100,7 +102,9 @@ int registerMapping(const uint8_t* data, uint64_t bytes, const std::string& path
   int used = slotsInUse.load(std::memory_order_relaxed);
   int free = 0;
   while (free < used && slots[free].begin.load(std::memory_order_relaxed) != 0) ++free;
-  if (free == kSlots) throw Error(ErrorKind::Io, path + ": cannot map: more than " + std::to_string(kSlots) + " files mapped at once");
+  if (free == kSlots)
+    throw Error(ErrorKind::Io, path + ": cannot map: more than " + std::to_string(kSlots) +
+                                   " files mapped at once");
   Slot& slot = slots[free];
   slotPaths[free] = path;
   slot.faulted.store(false, std::memory_order_relaxed);
@@ -118,13 +122,18 @@ void unregisterMapping(int index) {
   slotPaths[index].clear();
 }
 
-int64_t modificationNs(const struct stat& st) { return int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec; }
+int64_t modificationNs(const struct stat& st) {
+  return int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec;
+}
 
 }  // namespace
 
-std::string fileChangedMessage(const std::string& path) { return path + ": the file changed or shrank while being read"; }
+std::string fileChangedMessage(const std::string& path) {
+  return path + ": the file changed or shrank while being read";
+}
 
-FileMapping::FileMapping(int fd, uint64_t bytes, const std::string& path) : size_(bytes), path_(path) {
+FileMapping::FileMapping(int fd, uint64_t bytes, const std::string& path)
+    : size_(bytes), path_(path) {
   struct stat st {};
   if (::fstat(fd, &st) != 0) throwIoError(path, "cannot read", errno);
   mtimeNs_ = modificationNs(st);
@@ -173,7 +182,9 @@ void FileMapping::release() noexcept {
   fd_ = -1;
 }
 
-bool FileMapping::faulted() const { return slot_ >= 0 && slots[slot_].faulted.load(std::memory_order_acquire); }
+bool FileMapping::faulted() const {
+  return slot_ >= 0 && slots[slot_].faulted.load(std::memory_order_acquire);
+}
 
 bool FileMapping::changed() const {
   if (faulted()) return true;

@@ -23,11 +23,15 @@ namespace svodag {
 namespace {
 
 std::string scratch(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
+  return (std::filesystem::temp_directory_path() /
+          ("svodag-test-" + std::to_string(::getpid()) + "-" + name))
+      .string();
 }
 
 // Cuts the file short in place (same inode), as `cp new old` does first.
-void truncateInPlace(const std::string& path, uint64_t bytes) { std::filesystem::resize_file(path, bytes); }
+void truncateInPlace(const std::string& path, uint64_t bytes) {
+  std::filesystem::resize_file(path, bytes);
+}
 
 void expectChangedError(const std::function<void()>& read, const std::string& path) {
   try {
@@ -67,7 +71,8 @@ TEST(FileMapping, ARewriteOfTheSameSizeIsSeenAsAChange) {
   ::close(fd);
   // A modification time from another second: the rewrite is seen even
   // where the file system's clock is coarse.
-  std::filesystem::last_write_time(path, std::filesystem::last_write_time(path) - std::chrono::seconds(10));
+  std::filesystem::last_write_time(
+      path, std::filesystem::last_write_time(path) - std::chrono::seconds(10));
   EXPECT_FALSE(mapping.faulted());
   expectChangedError([&] { mapping.throwIfChanged(); }, path);
   std::filesystem::remove(path);
@@ -95,7 +100,12 @@ TEST(FileMapping, AMeshCutShortWhileItIsReadIsAnIoError) {
   auto stream = openTriangleStream(path);  // the header is read; the body is mapped
   truncateInPlace(path, 600);
   std::vector<Triangle> batch;
-  expectChangedError([&] { while (stream->next(batch, 1024) > 0) {} }, path);
+  expectChangedError(
+      [&] {
+        while (stream->next(batch, 1024) > 0) {
+        }
+      },
+      path);
   std::filesystem::remove(path);
 }
 

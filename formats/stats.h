@@ -27,7 +27,8 @@ struct DagStats {
 // measures an OpenVDB MaskGrid; scratch files go to `scratchDir`. Refused
 // (checkExpansionFits) when that would take more than `memoryLimit` bytes.
 // `name` is the file in errors.
-DagStats computeStats(const SvdagContents& file, const std::string& name, const std::string& scratchDir, uint64_t memoryLimit);
+DagStats computeStats(const SvdagContents& file, const std::string& name,
+                      const std::string& scratchDir, uint64_t memoryLimit);
 
 // A small file can describe a huge expansion: 824 bytes of DAG hold 2^24
 // isolated bricks, terabytes as an OpenVDB grid. Each expansion of a DAG is
@@ -39,7 +40,8 @@ uint64_t exportVdbBytes(const DagView& dag, VdbGridType type);
 uint64_t statsBytes(const DagView& dag);
 // Error(Usage) "WHAT: TASK would need about 4.5 TB of memory; the limit is
 // 8.0 GB (--memory raises it)" when `bytes` > `limit`.
-void checkExpansionFits(const std::string& what, const std::string& task, uint64_t bytes, uint64_t limit);
+void checkExpansionFits(const std::string& what, const std::string& task, uint64_t bytes,
+                        uint64_t limit);
 
 std::string statsJson(const DagStats& stats);
 std::string statsTable(const DagStats& stats);

@@ -38,8 +38,8 @@ int scaleExponentFor(double voxelSize) {
 }
 
 template <class GridT>
-typename GridT::Ptr makeGrid(const VoxelSet& voxels, const WorldTransform& transform, const std::string& name,
-                             const std::string& path) {
+typename GridT::Ptr makeGrid(const VoxelSet& voxels, const WorldTransform& transform,
+                             const std::string& name, const std::string& path) {
   initializeOpenVdb();
   const int k = scaleExponentFor(transform.voxelSize);
   const double voxelSize = std::ldexp(transform.voxelSize, k);
@@ -50,7 +50,9 @@ typename GridT::Ptr makeGrid(const VoxelSet& voxels, const WorldTransform& trans
   for (int a = 0; a < 3; ++a)
     if (!(std::abs(transform.origin[a]) < std::ldexp(transform.voxelSize, 52))) {
       char text[160];
-      std::snprintf(text, sizeof text, ": the origin %.17g lies 2^52 voxels (of %.17g) or more from 0, more than OpenVDB's transform can hold",
+      std::snprintf(text, sizeof text,
+                    ": the origin %.17g lies 2^52 voxels (of %.17g) or more from 0, more than "
+                    "OpenVDB's transform can hold",
                     transform.origin[a], transform.voxelSize);
       throw Error(ErrorKind::Usage, path + text);
     }
@@ -85,9 +87,13 @@ uint64_t gridBytes(const std::vector<uint64_t>& nodesPerLevel, int depth) {
   // A node of side 2^s is the DAG's node of level depth - s (one node when
   // the grid is smaller). Each is allocated on its own: 16 bytes of heap
   // header; a root entry is a std::map node of about 64 bytes.
-  auto nodes = [&](int log2Side) { return depth - log2Side <= 0 ? 1.0 : double(nodesPerLevel[size_t(depth - log2Side)]); };
-  const double bytes = nodes(Leaf::TOTAL) * double(sizeof(Leaf) + 16) + nodes(Lower::TOTAL) * double(sizeof(Lower) + 16) +
-                       nodes(Upper::TOTAL) * double(sizeof(Upper) + 16 + 64) + double(sizeof(GridT));
+  auto nodes = [&](int log2Side) {
+    return depth - log2Side <= 0 ? 1.0 : double(nodesPerLevel[size_t(depth - log2Side)]);
+  };
+  const double bytes = nodes(Leaf::TOTAL) * double(sizeof(Leaf) + 16) +
+                       nodes(Lower::TOTAL) * double(sizeof(Lower) + 16) +
+                       nodes(Upper::TOTAL) * double(sizeof(Upper) + 16 + 64) +
+                       double(sizeof(GridT));
   return bytes >= 1.8e19 ? UINT64_MAX : uint64_t(bytes);
 }
 
@@ -101,11 +107,12 @@ VdbGridType parseVdbGridType(const std::string& name) {
 
 uint64_t vdbGridBytes(const DagView& dag, VdbGridType type) {
   const std::vector<uint64_t> nodes = countTree(dag).svoNodesPerLevel;
-  return type == VdbGridType::Bool ? gridBytes<openvdb::BoolGrid>(nodes, dag.depth) : gridBytes<openvdb::MaskGrid>(nodes, dag.depth);
+  return type == VdbGridType::Bool ? gridBytes<openvdb::BoolGrid>(nodes, dag.depth)
+                                   : gridBytes<openvdb::MaskGrid>(nodes, dag.depth);
 }
 
-void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path, const std::string& gridName,
-               VdbGridType type) {
+void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path,
+               const std::string& gridName, VdbGridType type) {
   checkCanonical(voxels, "OpenVDB export");
   const std::string temporary = path + ".tmp-" + std::to_string(::getpid());
   if (type == VdbGridType::Bool)
@@ -128,7 +135,8 @@ void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const st
   }
 }
 
-VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& scratchPath) {
+VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
+                    const std::string& scratchPath) {
   auto grid = makeGrid<openvdb::MaskGrid>(voxels, transform, "svodag", scratchPath);
   VdbSizes sizes;
   sizes.memUsageBytes = grid->memUsage();
@@ -167,7 +175,9 @@ class PipeWriter {
     }
   }
   template <class T>
-  void value(const T& v) { bytes(&v, sizeof v); }
+  void value(const T& v) {
+    bytes(&v, sizeof v);
+  }
   void text(const std::string& s) {
     const uint32_t n = uint32_t(std::min<size_t>(s.size(), kLongestText));
     value(n);
@@ -199,7 +209,9 @@ class PipeReader {
     return true;
   }
   template <class T>
-  bool value(T& v) { return bytes(&v, sizeof v); }
+  bool value(T& v) {
+    return bytes(&v, sizeof v);
+  }
   bool text(std::string& s) {
     uint32_t n = 0;
     if (!value(n) || n > kLongestText) return false;
@@ -215,18 +227,21 @@ class PipeReader {
 };
 
 // What the child does: the old importVdb, with its output sent as records.
-void readGridInChild(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit, PipeWriter& out) {
+void readGridInChild(const std::string& path, const std::optional<std::string>& gridName,
+                     uint64_t memoryLimit, PipeWriter& out) {
   initializeOpenVdb();
   openvdb::GridBase::Ptr grid;
   try {
     openvdb::io::File file(path);
     file.open();
     if (gridName) {
-      if (!file.hasGrid(*gridName)) throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
+      if (!file.hasGrid(*gridName))
+        throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
       grid = file.readGrid(*gridName);
     } else {
       auto grids = file.getGrids();
-      if (!grids || grids->empty()) throw Error(ErrorKind::Input, path + ": the file holds no grids");
+      if (!grids || grids->empty())
+        throw Error(ErrorKind::Input, path + ": the file holds no grids");
       grid = (*grids)[0];
     }
     file.close();
@@ -244,15 +259,18 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
   const double voxelSize = m(0, 0);
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
-      if (!(voxelSize > 0) || !std::isfinite(voxelSize) || !(std::abs(m(i, j) - (i == j ? voxelSize : 0.0)) <= 1e-12 * voxelSize))
-        throw Error(ErrorKind::Input, where + ": the transform is not an axis-aligned uniform scale and translation");
+      if (!(voxelSize > 0) || !std::isfinite(voxelSize) ||
+          !(std::abs(m(i, j) - (i == j ? voxelSize : 0.0)) <= 1e-12 * voxelSize))
+        throw Error(ErrorKind::Input,
+                    where + ": the transform is not an axis-aligned uniform scale and translation");
 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
   // Active tiles expand to voxels, 8 bytes each on their way: refuse what would not fit.
   if (double(grid->activeVoxelCount()) * 8 > double(memoryLimit))
     throw Error(ErrorKind::Usage, where + ": " + std::to_string(grid->activeVoxelCount()) +
-                                      " active voxels would need more than the limit of " + std::to_string(memoryLimit >> 20) +
+                                      " active voxels would need more than the limit of " +
+                                      std::to_string(memoryLimit >> 20) +
                                       " MiB to import (--memory raises it)");
   openvdb::Coord shift(0, 0, 0);
   int depth = -1;
@@ -267,24 +285,28 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
     shift = box.min();
     // Extents in 64 bits: a hostile grid's bounds overflow OpenVDB's int32 dim().
     int64_t extent = 0;
-    for (int a = 0; a < 3; ++a) extent = std::max(extent, int64_t(box.max()[a]) - int64_t(box.min()[a]) + 1);
+    for (int a = 0; a < 3; ++a)
+      extent = std::max(extent, int64_t(box.max()[a]) - int64_t(box.min()[a]) + 1);
     depth = kMinDepth;
     while (depth <= kMaxDepth && (int64_t{1} << depth) < extent) ++depth;
     if (depth > kMaxDepth)
-      throw Error(ErrorKind::Input, where + ": active voxels span " + std::to_string(extent) + " voxels, more than 2^" +
-                                        std::to_string(kMaxDepth));
+      throw Error(ErrorKind::Input, where + ": active voxels span " + std::to_string(extent) +
+                                        " voxels, more than 2^" + std::to_string(kMaxDepth));
   }
   // Written in scaled units (kSmallestVdbVoxel): back to the world's.
   double scale = 1.0;
   if (const auto s = grid->getMetadata<openvdb::DoubleMetadata>("svodag_world_scale")) {
     if (!(s->value() > 0) || !std::isfinite(s->value()))
-      throw Error(ErrorKind::Input, where + ": svodag_world_scale " + std::to_string(s->value()) + " is not a positive number");
+      throw Error(ErrorKind::Input, where + ": svodag_world_scale " + std::to_string(s->value()) +
+                                        " is not a positive number");
     scale = s->value();
   }
   WorldTransform transform;
   transform.voxelSize = voxelSize * scale;
-  for (int a = 0; a < 3; ++a) transform.origin[a] = (m(3, a) + (double(shift[a]) - 0.5) * voxelSize) * scale;
-  if (!transform.isValid()) throw Error(ErrorKind::Input, where + ": the transform gives no finite origin and voxel size");
+  for (int a = 0; a < 3; ++a)
+    transform.origin[a] = (m(3, a) + (double(shift[a]) - 0.5) * voxelSize) * scale;
+  if (!transform.isValid())
+    throw Error(ErrorKind::Input, where + ": the transform gives no finite origin and voxel size");
 
   out.value('H');
   out.value(int32_t(depth));
@@ -307,9 +329,12 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
     int64_t local[3];
     for (int a = 0; a < 3; ++a) local[a] = int64_t(c[a]) - int64_t(shift[a]);
     // A tree whose nodes disagree with its own bounding box.
-    if (local[0] < 0 || local[1] < 0 || local[2] < 0 || local[0] >= side || local[1] >= side || local[2] >= side)
-      throw Error(ErrorKind::Input, corrupt(path, "active voxel (" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " +
-                                                      std::to_string(c.z()) + ") lies outside the grid's active bounding box"));
+    if (local[0] < 0 || local[1] < 0 || local[2] < 0 || local[0] >= side || local[1] >= side ||
+        local[2] >= side)
+      throw Error(ErrorKind::Input,
+                  corrupt(path, "active voxel (" + std::to_string(c.x()) + ", " +
+                                    std::to_string(c.y()) + ", " + std::to_string(c.z()) +
+                                    ") lies outside the grid's active bounding box"));
     keys.push_back(mortonEncode({uint32_t(local[0]), uint32_t(local[1]), uint32_t(local[2])}));
     if (keys.size() == kKeysPerRecord) flush();
   };
@@ -323,7 +348,8 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
       }
     }
   });
-  if (!known) throw Error(ErrorKind::Input, where + ": grid type '" + grid->type() + "' is not supported");
+  if (!known)
+    throw Error(ErrorKind::Input, where + ": grid type '" + grid->type() + "' is not supported");
   if (!keys.empty()) flush();
   out.value('D');
   out.value(sent);
@@ -339,12 +365,13 @@ uint64_t mappedBytes() {
   return pages * uint64_t(::sysconf(_SC_PAGESIZE));
 }
 
-[[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit, int fd) {
+[[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName,
+                            uint64_t memoryLimit, int fd) {
   // One thread: a forked child has none of the parent's worker threads.
   tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
   // A corrupt size fails an allocation here instead of growing past the limit.
   const rlim_t limit = rlim_t(mappedBytes() + memoryLimit);
-  const struct rlimit addressSpace{limit, limit};
+  const struct rlimit addressSpace { limit, limit };
   ::setrlimit(RLIMIT_AS, &addressSpace);
   PipeWriter out(fd);
   int kind = 0;
@@ -357,7 +384,8 @@ uint64_t mappedBytes() {
     message = e.kind() == ErrorKind::Internal ? corrupt(path, e.what()) : e.what();
   } catch (const std::bad_alloc&) {
     kind = int(ErrorKind::Input);
-    message = corrupt(path, "reading it asks for more than the limit of " + std::to_string(memoryLimit >> 20) +
+    message = corrupt(path, "reading it asks for more than the limit of " +
+                                std::to_string(memoryLimit >> 20) +
                                 " MiB: a corrupt size, or a grid larger than --memory");
   } catch (const std::exception& e) {
     kind = int(ErrorKind::Input);
@@ -373,14 +401,16 @@ std::string describeEnd(int status) {
   if (WIFSIGNALED(status)) {
     const int signal = WTERMSIG(status);
     const char* name = sigabbrev_np(signal);
-    return std::string("the reader was killed by signal ") + std::to_string(signal) + (name ? std::string(" (SIG") + name + ")" : "");
+    return std::string("the reader was killed by signal ") + std::to_string(signal) +
+           (name ? std::string(" (SIG") + name + ")" : "");
   }
   return "the reader stopped early with exit status " + std::to_string(WEXITSTATUS(status));
 }
 
 }  // namespace
 
-ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit) {
+ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName,
+                         uint64_t memoryLimit) {
   {
     // Not the file's content: a missing or unreadable file is an I/O error.
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -388,7 +418,8 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     ::close(fd);
   }
   int fds[2];
-  if (::pipe2(fds, O_CLOEXEC) != 0) throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
+  if (::pipe2(fds, O_CLOEXEC) != 0)
+    throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
   const pid_t child = ::fork();
   if (child < 0) {
     const int err = errno;
@@ -412,11 +443,15 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     while (!done && !childError && fault.empty() && in.bytes(&tag, 1, /*endAllowed=*/true)) {
       if (tag == 'H' && !haveHeader) {
         int32_t depth = 0;
-        if (!in.value(depth) || !in.value(out.transform.voxelSize) || !in.value(out.transform.origin[0]) ||
-            !in.value(out.transform.origin[1]) || !in.value(out.transform.origin[2]) || !in.text(out.gridName))
+        if (!in.value(depth) || !in.value(out.transform.voxelSize) ||
+            !in.value(out.transform.origin[0]) || !in.value(out.transform.origin[1]) ||
+            !in.value(out.transform.origin[2]) || !in.text(out.gridName))
           break;
-        // The name is the file's bytes, and goes into the DAG's JSON metadata: bad UTF-8 becomes U+FFFD.
-        out.gridName = nlohmann::json::parse(nlohmann::json(out.gridName).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
+        // The name is the file's bytes, and goes into the DAG's JSON metadata: bad UTF-8 becomes
+        // U+FFFD.
+        out.gridName = nlohmann::json::parse(
+                           nlohmann::json(out.gridName)
+                               .dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
                            .get<std::string>();
         if (depth < kMinDepth || depth > kMaxDepth) fault = "depth " + std::to_string(depth);
         out.voxels.depth = depth;
@@ -440,7 +475,8 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
         int32_t kind = 0;
         std::string message;
         if (!in.value(kind) || !in.text(message)) break;
-        const bool knownKind = kind == int(ErrorKind::Usage) || kind == int(ErrorKind::Input) || kind == int(ErrorKind::Io);
+        const bool knownKind = kind == int(ErrorKind::Usage) || kind == int(ErrorKind::Input) ||
+                               kind == int(ErrorKind::Io);
         childError = Error(knownKind ? ErrorKind(kind) : ErrorKind::Input, message);
       } else {
         fault = std::string("record '") + tag + "'";
@@ -459,7 +495,9 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   if (childError) throw *childError;
   const bool exitedWell = WIFEXITED(status) && WEXITSTATUS(status) == 0;
   if (!done || !exitedWell || !fault.empty())
-    throw Error(ErrorKind::Input, corrupt(path, !exitedWell ? describeEnd(status) : "the reader's output broke off: " + fault));
+    throw Error(ErrorKind::Input,
+                corrupt(path, !exitedWell ? describeEnd(status)
+                                          : "the reader's output broke off: " + fault));
   out.voxels = voxelSetFromKeys(out.voxels.depth, std::move(keys));
   return out;
 }

@@ -58,7 +58,8 @@ struct ImportedVolume {
 // The child may take `memoryLimit` bytes beyond what the process has mapped
 // (its address space is limited to that), and a grid whose voxels would take
 // more is refused.
-ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName, uint64_t memoryLimit);
+ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName,
+                         uint64_t memoryLimit);
 
 struct VdbSizes {
   uint64_t memUsageBytes = 0;  // MaskGrid::memUsage() in memory
@@ -67,6 +68,7 @@ struct VdbSizes {
 
 // Measures the same voxels as an OpenVDB MaskGrid (the seed's comparison);
 // `scratchPath` is written and removed.
-VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& scratchPath);
+VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
+                    const std::string& scratchPath);
 
 }  // namespace svodag

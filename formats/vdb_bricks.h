@@ -32,14 +32,16 @@ void forEachVoxelInLeaves(GridT& grid, const VoxelSet& voxels, SetVoxel set) {
 // values stay the background.
 template <class GridT>
 void activateVoxels(GridT& grid, const VoxelSet& voxels) {
-  forEachVoxelInLeaves(grid, voxels, [](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset); });
+  forEachVoxelInLeaves(grid, voxels,
+                       [](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset); });
 }
 
 // The same, each active voxel holding `value` (a BoolGrid's readers look at
 // values: true where the voxels are).
 template <class GridT>
 void activateVoxels(GridT& grid, const VoxelSet& voxels, const typename GridT::ValueType& value) {
-  forEachVoxelInLeaves(grid, voxels, [&](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset, value); });
+  forEachVoxelInLeaves(grid, voxels,
+                       [&](auto& leaf, openvdb::Index offset) { leaf.setValueOn(offset, value); });
 }
 
 }  // namespace svodag

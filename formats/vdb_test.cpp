@@ -20,7 +20,9 @@ namespace svodag {
 namespace {
 
 std::string scratch(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
+  return (std::filesystem::temp_directory_path() /
+          ("svodag-test-" + std::to_string(::getpid()) + "-" + name))
+      .string();
 }
 
 // What an import's reader may take: enough for these grids, and a mutant
@@ -32,7 +34,9 @@ std::string readAll(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
-void writeAll(const std::string& path, const std::string& bytes) { std::ofstream(path, std::ios::binary) << bytes; }
+void writeAll(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary) << bytes;
+}
 
 // A canonical DAG of depth 21 whose top 8 levels branch 8 ways into one
 // chain of single children: 2^24 bricks of one voxel, each alone in its
@@ -40,7 +44,9 @@ void writeAll(const std::string& path, const std::string& bytes) { std::ofstream
 Dag isolatedBricks() {
   Dag dag;
   dag.depth = 21;
-  for (int l = 0; l < 19; ++l) dag.interior.push_back(l < 8 ? std::vector<uint32_t>{0xff, 0, 0, 0, 0, 0, 0, 0, 0} : std::vector<uint32_t>{0x01, 0});
+  for (int l = 0; l < 19; ++l)
+    dag.interior.push_back(l < 8 ? std::vector<uint32_t>{0xff, 0, 0, 0, 0, 0, 0, 0, 0}
+                                 : std::vector<uint32_t>{0x01, 0});
   dag.leaves = {1};
   return dag;
 }
@@ -51,11 +57,18 @@ TEST(Vdb, AGridNameThatIsNotUtf8IsImportedAsValidUtf8) {
   // The name goes into the DAG's JSON metadata; a byte 0x80 there was an exception, exit 70.
   const VoxelSet set = testing::randomSurfaceVoxels(4, 5);
   const std::string path = scratch("bad-name.vdb"), output = scratch("bad-name.svdag");
-  exportVdb(set, WorldTransform{{0, 0, 0}, 1}, path, std::string("a\x80" "b\xff", 4));
+  exportVdb(set, WorldTransform{{0, 0, 0}, 1}, path,
+            std::string("a\x80"
+                        "b\xff",
+                        4));
   const ImportedVolume back = importVdb(path, std::nullopt, kImportMemory);
-  EXPECT_EQ(back.gridName, "a\xef\xbf\xbd" "b\xef\xbf\xbd");
+  EXPECT_EQ(back.gridName,
+            "a\xef\xbf\xbd"
+            "b\xef\xbf\xbd");
   EXPECT_EQ(writeImportedVolume(back, path, output), set.voxelCount());
-  EXPECT_NE(SvdagFile::open(output).contents().metadataJson.find("\"openvdb_grid\":\"a\xef\xbf\xbd" "b"), std::string::npos);
+  EXPECT_NE(SvdagFile::open(output).contents().metadataJson.find("\"openvdb_grid\":\"a\xef\xbf\xbd"
+                                                                 "b"),
+            std::string::npos);
   std::filesystem::remove(path);
   std::filesystem::remove(output);
 }
@@ -112,14 +125,18 @@ TEST(Vdb, ATinyDagOfIsolatedBricksIsCostedAtItsNodesAndRefused) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find(path + ": export would need about 5.1 TB of memory; the limit is 8.6 GB"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(
+                  path + ": export would need about 5.1 TB of memory; the limit is 8.6 GB"),
+              std::string::npos)
+        << e.what();
   }
   try {
     computeStats(file.contents(), path, ::testing::TempDir(), uint64_t{8} << 30);
     FAIL();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find(path + ": stats would need about"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(path + ": stats would need about"), std::string::npos)
+        << e.what();
   }
   std::filesystem::remove(path);
 }
@@ -146,7 +163,8 @@ TEST(Vdb, TinyVoxelsAreWrittenInScaledUnitsAndReadBack) {
     std::filesystem::remove(path);
     EXPECT_EQ(back.voxels, set);
     EXPECT_EQ(back.transform.voxelSize, voxelSize);
-    for (int a = 0; a < 3; ++a) EXPECT_NEAR(back.transform.origin[a], transform.origin[a], 1e-9 * voxelSize);
+    for (int a = 0; a < 3; ++a)
+      EXPECT_NEAR(back.transform.origin[a], transform.origin[a], 1e-9 * voxelSize);
     EXPECT_GT(measureVdb(set, transform, scratch("tiny-measure.vdb")).fileBytes, 0u);
   }
   // Voxels of 1e-300 at 1 mm from the origin: no double transform holds them.
@@ -155,7 +173,9 @@ TEST(Vdb, TinyVoxelsAreWrittenInScaledUnitsAndReadBack) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find("more than OpenVDB's transform can hold"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("more than OpenVDB's transform can hold"),
+              std::string::npos)
+        << e.what();
   }
 }
 
@@ -165,7 +185,8 @@ TEST(Vdb, BoolAndMaskGridsAreWrittenAndBothImported) {
     const std::string path = scratch("typed.vdb");
     exportVdb(set, {}, path, "g", type);
     const std::string bytes = readAll(path);
-    EXPECT_NE(bytes.find(type == VdbGridType::Bool ? "Tree_bool_5_4_3" : "Tree_mask_5_4_3"), std::string::npos);
+    EXPECT_NE(bytes.find(type == VdbGridType::Bool ? "Tree_bool_5_4_3" : "Tree_mask_5_4_3"),
+              std::string::npos);
     EXPECT_EQ(importVdb(path, std::nullopt, kImportMemory).voxels, set);
     std::filesystem::remove(path);
   }
@@ -190,7 +211,8 @@ TEST(Vdb, CorruptFilesAreTheFilesFaultNeverACrash) {
     if (truncate) {
       bytes.resize(random() % bytes.size());
     } else {
-      for (int flips = 1 + int(random() % 3); flips > 0; --flips) bytes[random() % bytes.size()] ^= char(1 << (random() % 8));
+      for (int flips = 1 + int(random() % 3); flips > 0; --flips)
+        bytes[random() % bytes.size()] ^= char(1 << (random() % 8));
     }
     writeAll(mutant, bytes);
     try {
@@ -199,9 +221,11 @@ TEST(Vdb, CorruptFilesAreTheFilesFaultNeverACrash) {
       EXPECT_FALSE(truncate) << "a truncation to " << bytes.size() << " bytes was read";
     } catch (const Error& e) {
       // Input: the file's fault; Usage: a grid of more voxels than the limit.
-      EXPECT_TRUE(e.kind() == ErrorKind::Input || e.kind() == ErrorKind::Usage) << i << ": " << e.what();
+      EXPECT_TRUE(e.kind() == ErrorKind::Input || e.kind() == ErrorKind::Usage)
+          << i << ": " << e.what();
       EXPECT_EQ(std::string(e.what()).rfind(mutant + ": ", 0), 0u) << i << ": " << e.what();
-      corrupt += std::string(e.what()).find("corrupt or unreadable OpenVDB file") != std::string::npos;
+      corrupt +=
+          std::string(e.what()).find("corrupt or unreadable OpenVDB file") != std::string::npos;
     }
     std::filesystem::remove(output);
   }

@@ -9,7 +9,8 @@ namespace svodag {
 
 void radixSortBricks(std::vector<Brick>& bricks, int bits, std::vector<Brick>& scratch) {
   if (bricks.size() < 64) {  // a pass's counters would cost more than sorting
-    std::sort(bricks.begin(), bricks.end(), [](const Brick& a, const Brick& b) { return a.key < b.key; });
+    std::sort(bricks.begin(), bricks.end(),
+              [](const Brick& a, const Brick& b) { return a.key < b.key; });
     return;
   }
   constexpr int kMaxPassBits = 11;
@@ -59,7 +60,8 @@ void BrickMap::evict(const Brick& brick) {
 
 void BrickMap::flushCache() {
   for (Brick& line : cache_)
-    if (line.key != kEmpty) buckets_[line.key >> bucketShift_].push_back(line), ++logged_, line = {kEmpty, 0};
+    if (line.key != kEmpty)
+      buckets_[line.key >> bucketShift_].push_back(line), ++logged_, line = {kEmpty, 0};
 }
 
 void BrickMap::compact() {
@@ -92,7 +94,8 @@ std::vector<Brick> BrickMap::takeSortedUnion(std::vector<BrickMap*> maps, int th
   int run = 1;
   for (size_t b = 0; b < bucketCount && run < threads; ++b) {
     for (BrickMap* map : maps) seen += map->buckets_[b].size();
-    while (run < threads && seen * size_t(threads) >= total * size_t(run)) runStart[size_t(run++)] = b + 1;
+    while (run < threads && seen * size_t(threads) >= total * size_t(run))
+      runStart[size_t(run++)] = b + 1;
   }
   // Each bucket is gathered into the first map's, sorted and merged; then,
   // at offsets known from the merged sizes, copied out, again a run per thread.

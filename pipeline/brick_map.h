@@ -36,7 +36,9 @@ class BrickMap {
   // Brick keys of a grid of 2^depth voxels per axis have 3 * (depth - 2) bits.
   explicit BrickMap(int depth);
 
-  void set(int64_t x, int64_t y, int64_t z) { setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})); }
+  void set(int64_t x, int64_t y, int64_t z) {
+    setKey(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+  }
 
   // The voxel with this Morton key. Inlined into the voxelizers' inner
   // loops (the compiler would not on its own); evicting is the cold path.

@@ -52,7 +52,8 @@ void include(Bounds& bounds, bool& any, const Point3& v) {
 // Pass 1: the bounds of every triangle of every input (their union is the
 // scene). With `badInputs`, an input that fails to read is left out and
 // named there, instead of failing the build.
-SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& read, Progress* progress = nullptr,
+SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& read,
+                    Progress* progress = nullptr,
                     std::vector<std::pair<size_t, std::string>>* badInputs = nullptr,
                     const Interrupter& interrupter = Interrupter::never()) {
   SceneScan scan;
@@ -79,7 +80,8 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
       continue;
     }
     if (progress) progress->advance();
-    if (fileAny) include(scan.bounds, any, file.bounds.min), include(scan.bounds, any, file.bounds.max);
+    if (fileAny)
+      include(scan.bounds, any, file.bounds.min), include(scan.bounds, any, file.bounds.max);
     scan.triangles += file.triangles;
     scan.skipped += file.skipped;
     scan.warnings.insert(scan.warnings.end(), file.warnings.begin(), file.warnings.end());
@@ -91,13 +93,15 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
     throw Error(ErrorKind::Input, all);
   }
   if (scan.triangles == 0)
-    throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0].path() : "the input meshes") + ": no triangles");
+    throw Error(ErrorKind::Input,
+                (inputs.size() == 1 ? inputs[0].path() : "the input meshes") + ": no triangles");
   return scan;
 }
 
 // Pass 2: every batch split between the threads' voxelizers.
-VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& read, const WorldTransform& transform,
-                       int depth, VoxelMode mode, Fill fill, int threads, VoxelizeStats& stats) {
+VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& read,
+                       const WorldTransform& transform, int depth, VoxelMode mode, Fill fill,
+                       int threads, VoxelizeStats& stats) {
   std::vector<Voxelizer> shares;
   for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
   std::vector<Triangle> batch;
@@ -114,7 +118,9 @@ VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& 
 }
 
 // --work, or by default OUTPUT.work beside the output.
-std::string workRootOf(const BuildOptions& options) { return options.workDir.empty() ? options.output + ".work" : options.workDir; }
+std::string workRootOf(const BuildOptions& options) {
+  return options.workDir.empty() ? options.output + ".work" : options.workDir;
+}
 
 // A finished build's work directory: the default one goes, a named one
 // keeps its manifest and journal; --keep-work keeps everything.
@@ -149,11 +155,15 @@ BuildReport buildInMemory(const BuildOptions& options) {
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
 
   VoxelizeStats voxelizeStats;
-  const VoxelSet voxels = voxelizeScene(inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
+  const VoxelSet voxels =
+      voxelizeScene(inputs, read, transform, depth, mode, fill, threads, voxelizeStats);
   if (voxels.bricks.empty())
-    throw Error(ErrorKind::Input, sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
-                                                                        std::to_string(voxelizeStats.openRays) + " rays met it an odd number of times)"
-                                                                  : ": no voxels (the mesh lies outside the grid)"));
+    throw Error(
+        ErrorKind::Input,
+        sceneName + (fill == Fill::Solid ? ": no voxel centre is inside the mesh (is it closed? " +
+                                               std::to_string(voxelizeStats.openRays) +
+                                               " rays met it an odd number of times)"
+                                         : ": no voxels (the mesh lies outside the grid)"));
   BuildReport report;
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;
@@ -162,9 +172,11 @@ BuildReport buildInMemory(const BuildOptions& options) {
   report.depth = depth;
   report.candidatePairs = voxelizeStats.candidatePairs;
   report.exactTests = voxelizeStats.exactTests;
-  report.fileBytes = writeVoxels(options.output, voxels, transform,
-                                 buildMetadata(options, sourcesOf(inputs), depth, transform, report.triangles, report.skippedTriangles, report.voxels),
-                                 &report);
+  report.fileBytes =
+      writeVoxels(options.output, voxels, transform,
+                  buildMetadata(options, sourcesOf(inputs), depth, transform, report.triangles,
+                                report.skippedTriangles, report.voxels),
+                  &report);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
 }
@@ -175,8 +187,10 @@ BuildReport build(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   if (options.inputs.empty()) throw Error(ErrorKind::Usage, "build: no input meshes");
   checkGridChoice(options);
-  if (options.output.empty() && !options.planOnly) throw Error(ErrorKind::Usage, "build: no output file");
-  if (options.planOnly && options.workDir.empty()) throw Error(ErrorKind::Usage, "plan: give --work (the shared directory the tile jobs use)");
+  if (options.output.empty() && !options.planOnly)
+    throw Error(ErrorKind::Usage, "build: no output file");
+  if (options.planOnly && options.workDir.empty())
+    throw Error(ErrorKind::Usage, "plan: give --work (the shared directory the tile jobs use)");
   const VoxelMode mode = parseMode(options.mode);
   const Fill fill = parseFill(options.fill);
   Progress progress(parseProgressFormat(options.progress));
@@ -208,7 +222,8 @@ BuildReport build(const BuildOptions& options) {
     bool discard;
     int exceptions = std::uncaught_exceptions();
     ~DiscardUnusedWork() {
-      if (!discard || std::uncaught_exceptions() <= exceptions || !journal.entries().empty()) return;
+      if (!discard || std::uncaught_exceptions() <= exceptions || !journal.entries().empty())
+        return;
       std::error_code error;
       fs::remove_all(work.root(), error);
     }
@@ -216,7 +231,9 @@ BuildReport build(const BuildOptions& options) {
   read.temporaryDirectory = work.root();
   // What a killed run was writing when it died.
   const fs::path outputPath(options.output);
-  if (!options.planOnly) removeStaleTemporaries(outputPath.parent_path().string(), outputPath.filename().string() + ".tmp-");
+  if (!options.planOnly)
+    removeStaleTemporaries(outputPath.parent_path().string(),
+                           outputPath.filename().string() + ".tmp-");
   for (const std::string& folder : work.folders()) removeStaleTemporaries(folder);
   std::vector<uint64_t> checksums;
   for (const InputFile& input : inputs) checksums.push_back(input.checksum());
@@ -229,20 +246,24 @@ BuildReport build(const BuildOptions& options) {
     // and is cleared only when it is svodag's own debris.
     if (const std::string foreign = work.foreignEntry(); !foreign.empty()) {
       discardUnusedWork.discard = false;  // not ours to remove
-      throw Error(ErrorKind::Usage, work.root() + ": not a work directory of svodag (it holds " + foreign +
-                                        " and no manifest.json); give a new or empty --work directory");
+      throw Error(ErrorKind::Usage,
+                  work.root() + ": not a work directory of svodag (it holds " + foreign +
+                      " and no manifest.json); give a new or empty --work directory");
     }
     journal.clear();
     work.removeArtifacts();
   }
-  auto manifestFor = [&](int tileDepth) { return manifestJson(inputs, checksums, options, tileDepth); };
+  auto manifestFor = [&](int tileDepth) {
+    return manifestJson(inputs, checksums, options, tileDepth);
+  };
 
   // Stage 1: scan (bounds and counts) unless the journal has it. A manifest
   // that matches in everything but the tile depth is this build's: its scan
   // can be trusted, and its tile depth is kept unless one is given.
   int tileDepth = options.tileDepth;
   std::optional<ScanRecord> scanned;
-  if (int oldTileDepth = 0; !before.empty() && sameBuildButTileDepth(before, manifestFor(0), oldTileDepth)) {
+  if (int oldTileDepth = 0;
+      !before.empty() && sameBuildButTileDepth(before, manifestFor(0), oldTileDepth)) {
     scanned = ScanRecord::last(journal, work.journal());
     if (tileDepth == 0) tileDepth = oldTileDepth;
   }
@@ -252,7 +273,8 @@ BuildReport build(const BuildOptions& options) {
     scan.triangles = scanned->triangles;
     scan.skipped = scanned->skipped;
     scan.bounds = scanned->bounds;
-    for (uint64_t index : scanned->badInputs) badInputs.push_back({index, "left out (see the first run's report)"});
+    for (uint64_t index : scanned->badInputs)
+      badInputs.push_back({index, "left out (see the first run's report)"});
   } else {
     progress.beginStage("scan", options.inputs.size(), "files");
     stop.check("before the scan");
@@ -262,7 +284,8 @@ BuildReport build(const BuildOptions& options) {
   std::vector<const InputFile*> goodInputs;
   std::vector<std::string> goodPaths;
   for (size_t i = 0; i < inputs.size(); ++i)
-    if (std::none_of(badInputs.begin(), badInputs.end(), [&](const auto& b) { return b.first == i; }))
+    if (std::none_of(badInputs.begin(), badInputs.end(),
+                     [&](const auto& b) { return b.first == i; }))
       goodInputs.push_back(&inputs[i]), goodPaths.push_back(inputs[i].path());
   for (const auto& b : badInputs) report.skippedInputs.push_back(b.second);
 
@@ -280,7 +303,8 @@ BuildReport build(const BuildOptions& options) {
   crashPoint("scan-done");
   report.triangles = scan.triangles;
   report.skippedTriangles = scan.skipped;
-  report.inputWarnings = scan.warnings;  // empty when the scan was resumed: the first run reported them
+  report.inputWarnings =
+      scan.warnings;  // empty when the scan was resumed: the first run reported them
   report.depth = depth;
   report.tileDepth = tileDepth;
   report.memoryBudget = budget;
@@ -304,7 +328,8 @@ BuildReport build(const BuildOptions& options) {
   if (options.planOnly) {
     checkUnchanged(inputs, work);
     report.tiles = writePlan(context, *bins, goodPaths);
-    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.peakResidentBytes = currentMemoryUse().peak;
     progress.finish(jsonText(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}));
     return report;
@@ -318,10 +343,18 @@ BuildReport build(const BuildOptions& options) {
   cleanUpWork(work, defaultWork, options.keepWork);
   report.peakResidentBytes = currentMemoryUse().peak;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  progress.finish(jsonText(nlohmann::json{{"output", options.output}, {"triangles", report.triangles}, {"depth", depth}, {"tile_depth", tileDepth},
-                                 {"voxels", report.voxels}, {"svo_nodes", report.svoNodes}, {"dag_nodes", report.dagNodes},
-                                 {"file_bytes", report.fileBytes}, {"tiles", report.tiles}, {"tiles_reused", report.tilesReused},
-                                 {"peak_rss_bytes", report.peakResidentBytes}, {"memory_budget_bytes", budget}}));
+  progress.finish(jsonText(nlohmann::json{{"output", options.output},
+                                          {"triangles", report.triangles},
+                                          {"depth", depth},
+                                          {"tile_depth", tileDepth},
+                                          {"voxels", report.voxels},
+                                          {"svo_nodes", report.svoNodes},
+                                          {"dag_nodes", report.dagNodes},
+                                          {"file_bytes", report.fileBytes},
+                                          {"tiles", report.tiles},
+                                          {"tiles_reused", report.tilesReused},
+                                          {"peak_rss_bytes", report.peakResidentBytes},
+                                          {"memory_budget_bytes", budget}}));
   return report;
 }
 
@@ -329,7 +362,8 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
   const bool defaultWork = options.workDir.empty();
   const WorkLayout layout(workRootOf(options));
   std::error_code error;
-  if (!fs::exists(layout.manifest(), error) || !fs::exists(layout.journal(), error)) return std::nullopt;
+  if (!fs::exists(layout.manifest(), error) || !fs::exists(layout.journal(), error))
+    return std::nullopt;
   const WorkDir work(layout.root());
   const Journal journal(work.journal());
   std::optional<DoneRecord> done;
@@ -358,11 +392,15 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
   for (const InputFile& input : inputs) checksums.push_back(input.checksum());
   int oldTileDepth = 0;
-  if (!sameBuildButTileDepth(readText(work.manifest()), manifestJson(inputs, checksums, options, 0), oldTileDepth)) return std::nullopt;
+  if (!sameBuildButTileDepth(readText(work.manifest()), manifestJson(inputs, checksums, options, 0),
+                             oldTileDepth))
+    return std::nullopt;
   report.triangles = scan->triangles;
   report.skippedTriangles = scan->skipped;
   for (uint64_t index : scan->badInputs)
-    if (index < options.inputs.size()) report.skippedInputs.push_back(options.inputs[index] + ": left out (see the first run's report)");
+    if (index < options.inputs.size())
+      report.skippedInputs.push_back(options.inputs[index] +
+                                     ": left out (see the first run's report)");
   cleanUpWork(work, defaultWork, options.keepWork);
   return report;
 }

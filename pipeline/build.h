@@ -20,22 +20,22 @@ class Interrupter;      // core/interrupter.h
 struct BuildOptions {
   std::vector<std::string> inputs;
   std::string output;
-  int depth = 0;           // 0: derive from voxelSize
-  double voxelSize = 0.0;  // 0: fit the grid to the bounds at `depth`
+  int depth = 0;                      // 0: derive from voxelSize
+  double voxelSize = 0.0;             // 0: fit the grid to the bounds at `depth`
   std::string mode = "conservative";  // see pipeline/voxelize.h
   std::string fill = "surface";
-  int threads = 0;  // 0: one per core
+  int threads = 0;       // 0: one per core
   bool skipBad = false;  // drop bad triangles (and count them) instead of failing
 
   // The tiled build only:
   uint64_t memoryBudget = 0;  // bytes; 0: defaultMemoryBudget()
-  std::string workDir;        // empty: OUTPUT.work beside the output, removed once the file is written
-  int tileDepth = 0;          // 0: from the memory budget
+  std::string workDir;  // empty: OUTPUT.work beside the output, removed once the file is written
+  int tileDepth = 0;    // 0: from the memory budget
   std::string progress = "none";  // human, json or none (pipeline/progress.h)
-  bool force = false;         // start over in a work directory made for another build
-  bool strict = false;        // a bad input file fails the build instead of being skipped
-  bool keepWork = false;      // keep the bins and tiles after the file is written
-  bool planOnly = false;      // svodag plan: scan and partition, then stop (needs workDir)
+  bool force = false;             // start over in a work directory made for another build
+  bool strict = false;            // a bad input file fails the build instead of being skipped
+  bool keepWork = false;          // keep the bins and tiles after the file is written
+  bool planOnly = false;          // svodag plan: scan and partition, then stop (needs workDir)
   // Limits on one build's work (docs/robustness.md, "Limits on a build"),
   // not part of the manifest: a rerun with larger ones continues. 0: none.
   uint64_t maxVoxels = 0;  // voxels in the tiles built and kept
@@ -66,7 +66,7 @@ struct MergePlanOptions {
   uint64_t memoryBudget = 0;
   std::string progress = "none";
   bool keepWork = false;
-  bool force = false;  // replace an output that appears while the merge runs
+  bool force = false;                        // replace an output that appears while the merge runs
   const Interrupter* interrupter = nullptr;  // as BuildOptions::interrupter
 };
 
@@ -79,16 +79,18 @@ struct BuildReport {
   uint64_t fileBytes = 0;
   uint64_t candidatePairs = 0;
   uint64_t exactTests = 0;
-  uint64_t tiles = 0;          // non-empty tiles
-  uint64_t tilesReused = 0;    // of `tiles`, those found finished in the work directory
-  uint64_t tilesBuilt = 0;     // built by this run (empty ones included)
-  uint64_t tileJobsReused = 0; // found finished by this run, empty ones included, as tilesBuilt counts
+  uint64_t tiles = 0;        // non-empty tiles
+  uint64_t tilesReused = 0;  // of `tiles`, those found finished in the work directory
+  uint64_t tilesBuilt = 0;   // built by this run (empty ones included)
+  uint64_t tileJobsReused =
+      0;  // found finished by this run, empty ones included, as tilesBuilt counts
   int tileDepth = 0;
-  int tileThreads = 0;         // tiles built at once
+  int tileThreads = 0;           // tiles built at once
   uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)
   uint64_t peakResidentBytes = 0;
   uint64_t memoryBudget = 0;
-  uint64_t mergeBufferBytes = 0;  // each of the merge's read and map buffers per tile (its MemoryPlan share)
+  uint64_t mergeBufferBytes =
+      0;  // each of the merge's read and map buffers per tile (its MemoryPlan share)
   std::vector<std::string> skippedInputs;  // "file: reason" for inputs left out
   std::vector<std::string> inputWarnings;  // TriangleStream::warnings() of each input
   int depth = 0;
@@ -110,6 +112,7 @@ BuildReport mergePlanned(const MergePlanOptions& options);
 // The active voxels of an OpenVDB grid, as importVdb (formats/vdb.h, in
 // svodag::vdb, which the pipeline does not link) read them from vdbPath, as
 // a .svdag file with the same world transform; returns the voxel count.
-uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vdbPath, const std::string& output);
+uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vdbPath,
+                             const std::string& output);
 
 }  // namespace svodag

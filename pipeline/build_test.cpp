@@ -18,7 +18,9 @@ namespace svodag {
 namespace {
 
 std::string scratch(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
+  return (std::filesystem::temp_directory_path() /
+          ("svodag-test-" + std::to_string(::getpid()) + "-" + name))
+      .string();
 }
 
 std::vector<char> bytesOf(const std::string& path) {
@@ -33,7 +35,8 @@ TriangleMesh sphere(int rings, int segments) {
     for (int s = 0; s < segments; ++s) {
       const double theta = M_PI * r / rings, phi = 2 * M_PI * s / segments;
       const double radius = 1.0 + 0.1 * std::sin(5 * phi) * std::sin(3 * theta);
-      mesh.vertices.push_back({radius * std::sin(theta) * std::cos(phi), radius * std::sin(theta) * std::sin(phi), radius * std::cos(theta)});
+      mesh.vertices.push_back({radius * std::sin(theta) * std::cos(phi),
+                               radius * std::sin(theta) * std::sin(phi), radius * std::cos(theta)});
     }
   for (int r = 0; r < rings; ++r)
     for (int s = 0; s < segments; ++s) {
@@ -97,7 +100,8 @@ TEST(Build, ThreadCountAndModeAreHonoured) {
   solid.threads = 1;
   const BuildReport oneThread = buildInMemory(solid);
   EXPECT_EQ(twoThreads.voxels, oneThread.voxels);
-  EXPECT_GT(oneThread.voxels, 500000u);  // the interior of a 128^3 grid's sphere; HardCases checks the volume
+  EXPECT_GT(oneThread.voxels,
+            500000u);  // the interior of a 128^3 grid's sphere; HardCases checks the volume
   BuildOptions bad = optionsFor({in}, solidOut, 7);
   bad.mode = "fastest";
   EXPECT_THROW(buildInMemory(bad), Error);
@@ -130,7 +134,8 @@ TEST(Build, PartitionBufferTakesWhatItUsesNotItsShare) {
   // A share far beyond any machine's memory: reserved up front it threw
   // bad_alloc; grown as the triangles come, a few triangles take little.
   const std::string bins = scratch("share.bins");
-  TrianglePartitioner partitioner(TileGrid{6, 3}, WorldTransform{}, BinBy::Tile, bins, uint64_t{1} << 62);
+  TrianglePartitioner partitioner(TileGrid{6, 3}, WorldTransform{}, BinBy::Tile, bins,
+                                  uint64_t{1} << 62);
   const std::vector<Triangle> triangles(5000, Triangle{{{1, 1, 1}, {9, 1, 1}, {1, 9, 1}}});
   partitioner.add(triangles);
   const PartitionSummary summary = partitioner.finish();
@@ -150,10 +155,13 @@ TEST(Build, SolidFillBinsASliverOnlyToTheColumnsItsProjectionMeets) {
   // keeps every column of its box.
   const std::string bins = scratch("sliver.bins");
   TrianglePartitioner partitioner(TileGrid{9, 6}, WorldTransform{}, BinBy::Column, bins, 1u << 20);
-  partitioner.add(std::vector<Triangle>{Triangle{{{0.5, 0.5, 3}, {511.5, 511.5, 500}, {511.5, 511.5 + 1e-9, 501}}}});
+  partitioner.add(std::vector<Triangle>{
+      Triangle{{{0.5, 0.5, 3}, {511.5, 511.5, 500}, {511.5, 511.5 + 1e-9, 501}}}});
   EXPECT_EQ(partitioner.finish().bins, 22u);
   TrianglePartitioner wide(TileGrid{9, 6}, WorldTransform{}, BinBy::Column, bins, 1u << 20);
-  wide.add(std::vector<Triangle>{Triangle{{{0.5, 0.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}}, Triangle{{{511.5, 511.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}}});
+  wide.add(
+      std::vector<Triangle>{Triangle{{{0.5, 0.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}},
+                            Triangle{{{511.5, 511.5, 3}, {511.5, 0.5, 500}, {0.5, 511.5, 501}}}});
   EXPECT_EQ(wide.finish().bins, 64u);
   std::filesystem::remove(bins);
 }
@@ -175,7 +183,9 @@ TEST(Build, MemoryBudgetHasAFloorAndACeiling) {
     ADD_FAILURE() << "more than the machine's memory was accepted";
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find(": more than " + machineMemory().source), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(": more than " + machineMemory().source),
+              std::string::npos)
+        << e.what();
   }
 }
 

@@ -74,7 +74,8 @@ struct PlannedWork {
 
 // The context of a shard or a merge over a planned work directory.
 BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption,
-                            uint64_t memoryBudget, int shard, int shards, bool buildTiles, const Interrupter* interrupter) {
+                            uint64_t memoryBudget, int shard, int shards, bool buildTiles,
+                            const Interrupter* interrupter) {
   const int threads = threadCount(threadOption);
   const uint64_t budget = memoryBudget > 0 ? memoryBudget : defaultMemoryBudget();
   checkOpenFileLimit(threads);
@@ -174,8 +175,8 @@ BuildReport buildShard(const ShardOptions& s) {
   for (const std::string& folder : {p.work->binsFolder(), p.work->tilesFolder()})
     removeStaleTemporaries(folder);
   Progress progress(parseProgressFormat(s.progress));
-  const BuildContext c =
-      plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards, true, s.interrupter);
+  const BuildContext c = plannedContext(p, progress, s.threads, s.memoryBudget, s.shard, s.shards,
+                                        true, s.interrupter);
   const std::unique_ptr<TriangleBins> bins =
       partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   tileStage(c, *bins, p.report);
@@ -211,7 +212,8 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   p.options.output = m.output;
   p.options.force = m.force;
   Progress progress(parseProgressFormat(m.progress));
-  const BuildContext c = plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false, m.interrupter);
+  const BuildContext c =
+      plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false, m.interrupter);
   const std::unique_ptr<TriangleBins> bins =
       partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
   const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);

@@ -52,7 +52,8 @@ class ScratchFile {
   ScratchFile(std::string path, uint64_t bytes) : path_(std::move(path)) {
     fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (fd_ < 0) throwIoError(path_, "cannot create", errno);
-    if (::ftruncate(fd_, off_t(bytes)) != 0) throwIoError(path_, "cannot size to " + std::to_string(bytes) + " bytes", errno);
+    if (::ftruncate(fd_, off_t(bytes)) != 0)
+      throwIoError(path_, "cannot size to " + std::to_string(bytes) + " bytes", errno);
   }
   ScratchFile(const ScratchFile&) = delete;
   ScratchFile& operator=(const ScratchFile&) = delete;
@@ -101,7 +102,10 @@ class RegionReader {
 class MapWriter {
  public:
   MapWriter(const ScratchFile* file, uint64_t offset, uint64_t entries, size_t buffer)
-      : file_(file), offset_(offset), entries_(entries), capacity_(std::max<size_t>(buffer / 4, 16)) {}
+      : file_(file),
+        offset_(offset),
+        entries_(entries),
+        capacity_(std::max<size_t>(buffer / 4, 16)) {}
   void set(uint64_t index, uint32_t value) {
     if (index >= base_ + window_.size() && index < base_ + capacity_ && !window_.empty()) {
       window_.resize(size_t(index - base_) + 1, 0);
@@ -114,8 +118,11 @@ class MapWriter {
   }
   void flush() {
     if (window_.empty()) return;
-    if (base_ + window_.size() > entries_) throw Error(ErrorKind::Internal, file_->path() + ": merge: a map entry beyond its tile's level");
-    writeExactlyAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4, offset_ + base_ * 4);
+    if (base_ + window_.size() > entries_)
+      throw Error(ErrorKind::Internal,
+                  file_->path() + ": merge: a map entry beyond its tile's level");
+    writeExactlyAt(file_->fd(), file_->path(), window_.data(), window_.size() * 4,
+                   offset_ + base_ * 4);
     window_ = {};
   }
 
@@ -130,7 +137,8 @@ class MapWriter {
 // What the merge knows of one tile: where its levels are in its file.
 struct TileState {
   std::string path;
-  std::vector<std::pair<uint64_t, uint64_t>> levels;  // offset and bytes of each level in the file, root first
+  std::vector<std::pair<uint64_t, uint64_t>>
+      levels;  // offset and bytes of each level in the file, root first
 };
 
 template <class T>
@@ -148,16 +156,18 @@ std::vector<uint64_t> regions(const std::vector<uint64_t>& sizes) {
 // Each tile's buffers in pass B: `bytes` for all of them together (a read
 // and a map buffer per tile); beyond 256 KiB a buffer reads no faster.
 size_t bufferPerTile(size_t tiles, uint64_t bytes) {
-  return size_t(std::clamp<uint64_t>(bytes / 2 / std::max<size_t>(1, tiles), 256, uint64_t{256} << 10));
+  return size_t(
+      std::clamp<uint64_t>(bytes / 2 / std::max<size_t>(1, tiles), 256, uint64_t{256} << 10));
 }
 
 // Pass A of a level: every tile's nodes with their children's references
 // replaced by the merged ones (from the level below's map), into the tile's
 // region of `remapped`. One tile at a time per thread: its level and its
 // child map are all it holds. Leaves are copied as they are.
-void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const ScratchFile* childMap,
-                const std::vector<uint64_t>& childMapRegions, const ScratchFile& remapped,
-                const std::vector<uint64_t>& remappedRegions, int threads, const Interrupter& interrupter) {
+void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves,
+                const ScratchFile* childMap, const std::vector<uint64_t>& childMapRegions,
+                const ScratchFile& remapped, const std::vector<uint64_t>& remappedRegions,
+                int threads, const Interrupter& interrupter) {
   std::atomic<size_t> next{0};
   onThreads(threads, [&](int) {
     std::vector<uint32_t> words, map;
@@ -177,7 +187,8 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
       ::close(fd);
       if (!leaves) {
         map.resize(size_t((childMapRegions[t + 1] - childMapRegions[t]) / 4));
-        readExactlyAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4, childMapRegions[t]);
+        readExactlyAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4,
+                      childMapRegions[t]);
         words.resize(bytes.size() / 4);
         std::memcpy(words.data(), bytes.data(), bytes.size());
         for (size_t w = 0; w < words.size();) {
@@ -187,14 +198,17 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves, const S
         }
         std::memcpy(bytes.data(), words.data(), bytes.size());
       }
-      writeExactlyAt(remapped.fd(), remapped.path(), bytes.data(), bytes.size(), remappedRegions[t]);
+      writeExactlyAt(remapped.fd(), remapped.path(), bytes.data(), bytes.size(),
+                     remappedRegions[t]);
     }
   });
 }
 
 // Pass B of the leaf level: a k-way merge of the tiles' sorted leaves.
-uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
-                     const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path, size_t buffer) {
+uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped,
+                     const std::vector<uint64_t>& regionsOf, const ScratchFile& map,
+                     const std::vector<uint64_t>& mapRegions, const std::string& path,
+                     size_t buffer) {
   using Head = std::pair<uint64_t, uint32_t>;  // mask, tile
   std::priority_queue<Head, std::vector<Head>, std::greater<Head>> heap;
   std::vector<uint64_t> pos(tileCount, 0);
@@ -234,8 +248,10 @@ uint64_t mergeLeaves(size_t tileCount, const ScratchFile& remapped, const std::v
 
 // Pass B of an interior level: a k-way merge of the tiles' remapped nodes
 // (sorted, because the remapping is increasing), equal nodes folded.
-uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std::vector<uint64_t>& regionsOf,
-                       const ScratchFile& map, const std::vector<uint64_t>& mapRegions, const std::string& path, size_t buffer) {
+uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped,
+                       const std::vector<uint64_t>& regionsOf, const ScratchFile& map,
+                       const std::vector<uint64_t>& mapRegions, const std::string& path,
+                       size_t buffer) {
   struct Cursor {
     RegionReader reader;
     MapWriter map;
@@ -248,7 +264,8 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
     Cursor& c = cursors[t];
     std::memcpy(&c.node[0], c.reader.at(c.pos * 4, 4), 4);
     const int children = std::popcount(childMaskOf(c.node[0]));
-    if ((c.pos + 1 + uint64_t(children)) * 4 > c.reader.bytes()) throw Error(ErrorKind::Internal, "merge: a node runs past its level");
+    if ((c.pos + 1 + uint64_t(children)) * 4 > c.reader.bytes())
+      throw Error(ErrorKind::Internal, "merge: a node runs past its level");
     std::memcpy(&c.node[1], c.reader.at(c.pos * 4 + 4, size_t(children) * 4), size_t(children) * 4);
     c.length = 1 + children;
   };
@@ -258,8 +275,9 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
   };
   std::priority_queue<uint32_t, std::vector<uint32_t>, decltype(greater)> heap(greater);
   for (uint32_t t = 0; t < tileCount; ++t) {
-    cursors.push_back({RegionReader(&remapped, regionsOf[t], regionsOf[t + 1] - regionsOf[t], buffer),
-                       MapWriter(&map, mapRegions[t], (mapRegions[t + 1] - mapRegions[t]) / 4, buffer)});
+    cursors.push_back(
+        {RegionReader(&remapped, regionsOf[t], regionsOf[t + 1] - regionsOf[t], buffer),
+         MapWriter(&map, mapRegions[t], (mapRegions[t + 1] - mapRegions[t]) / 4, buffer)});
     load(t);
     heap.push(t);
   }
@@ -273,7 +291,8 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
     heap.pop();
     Cursor& c = cursors[t];
     if (count == 0 || !std::equal(c.node, c.node + c.length, last, last + lastLength)) {
-      if (words + uint64_t(c.length) > UINT32_MAX) throw Error(ErrorKind::Usage, "a DAG level exceeds 2^32 words");
+      if (words + uint64_t(c.length) > UINT32_MAX)
+        throw Error(ErrorKind::Usage, "a DAG level exceeds 2^32 words");
       out.put(c.node, size_t(c.length));
       lastOffset = uint32_t(words);
       words += uint64_t(c.length);
@@ -296,19 +315,22 @@ uint64_t mergeInterior(size_t tileCount, const ScratchFile& remapped, const std:
 }
 
 // The levels above the tiles, in memory: at most one node per tile per level.
-void buildTopLevels(const TileGrid& grid, std::vector<std::pair<uint64_t, uint32_t>> entries, MergedDag& out) {
+void buildTopLevels(const TileGrid& grid, std::vector<std::pair<uint64_t, uint32_t>> entries,
+                    MergedDag& out) {
   for (int g = grid.tileLevels() - 1; g >= 0; --g) {
     // Group the entries (key, reference) by parent: one node per parent.
     std::vector<std::vector<uint32_t>> nodes;
     std::vector<uint64_t> parents;
     for (const auto& [key, ref] : entries) {
-      if (parents.empty() || parents.back() != key >> 3) parents.push_back(key >> 3), nodes.push_back({0});
+      if (parents.empty() || parents.back() != key >> 3)
+        parents.push_back(key >> 3), nodes.push_back({0});
       nodes.back()[0] |= 1u << (key & 7);
       nodes.back().push_back(ref);
     }
     std::vector<uint32_t> order(nodes.size());
     std::iota(order.begin(), order.end(), 0u);
-    std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return nodes[a] < nodes[b]; });
+    std::sort(order.begin(), order.end(),
+              [&](uint32_t a, uint32_t b) { return nodes[a] < nodes[b]; });
     std::vector<uint32_t>& words = out.topLevels[size_t(g)];
     std::vector<uint32_t> offsetOf(nodes.size());
     uint64_t count = 0;
@@ -332,29 +354,36 @@ void buildTopLevels(const TileGrid& grid, std::vector<std::pair<uint64_t, uint32
 
 std::vector<LevelSource> MergedDag::levels() const {
   std::vector<LevelSource> out;
-  for (size_t g = 0; g < topLevels.size(); ++g) out.push_back({bytesOf(std::span<const uint32_t>(topLevels[g])), {}, nodesPerLevel[g]});
-  for (size_t i = 0; i < levelFiles.size(); ++i) out.push_back({{}, levelFiles[i], nodesPerLevel[topLevels.size() + i]});
+  for (size_t g = 0; g < topLevels.size(); ++g)
+    out.push_back({bytesOf(std::span<const uint32_t>(topLevels[g])), {}, nodesPerLevel[g]});
+  for (size_t i = 0; i < levelFiles.size(); ++i)
+    out.push_back({{}, levelFiles[i], nodesPerLevel[topLevels.size() + i]});
   return out;
 }
 
-MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options) {
+MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles,
+                        const MergeOptions& options) {
   if (tiles.empty()) throw Error(ErrorKind::Internal, "merge: no tiles");
   std::vector<TileState> states;
   states.reserve(tiles.size());
   for (size_t i = 0; i < tiles.size(); ++i) {
-    if (i > 0 && tiles[i].tile <= tiles[i - 1].tile) throw Error(ErrorKind::Internal, "merge: tiles out of order");
+    if (i > 0 && tiles[i].tile <= tiles[i - 1].tile)
+      throw Error(ErrorKind::Internal, "merge: tiles out of order");
     // Validated in full (one tile mapped at a time), then read with pread.
     const SvdagFile file = SvdagFile::open(tiles[i].path);
     const DagView& dag = file.contents().dag;
     if (dag.depth != grid.tileDepth)
-      throw Error(ErrorKind::Format, tiles[i].path + ": tile of depth " + std::to_string(dag.depth) +
-                                         ", the build's tiles have depth " + std::to_string(grid.tileDepth));
+      throw Error(ErrorKind::Format,
+                  tiles[i].path + ": tile of depth " + std::to_string(dag.depth) +
+                      ", the build's tiles have depth " + std::to_string(grid.tileDepth));
     TileState state;
     state.path = tiles[i].path;
     const uint8_t* base = file.bytes().data();
     for (const auto& level : dag.interior)
-      state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(level.data()) - base), level.size_bytes()});
-    state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(dag.leaves.data()) - base), dag.leaves.size_bytes()});
+      state.levels.push_back(
+          {uint64_t(reinterpret_cast<const uint8_t*>(level.data()) - base), level.size_bytes()});
+    state.levels.push_back({uint64_t(reinterpret_cast<const uint8_t*>(dag.leaves.data()) - base),
+                            dag.leaves.size_bytes()});
     states.push_back(std::move(state));
   }
   MergedDag out;
@@ -371,7 +400,8 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
   };
   auto mapSizes = [&](int l) {
     std::vector<uint64_t> sizes;
-    for (const TileState& s : states) sizes.push_back(s.levels[size_t(l)].second / (l == tileLeaf ? 8 : 4) * 4);
+    for (const TileState& s : states)
+      sizes.push_back(s.levels[size_t(l)].second / (l == tileLeaf ? 8 : 4) * 4);
     return sizes;
   };
   std::unique_ptr<ScratchFile> childMap;
@@ -380,16 +410,21 @@ MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& ti
     const int g = l + grid.tileLevels();
     const auto remappedRegions = regions(levelSizes(l));
     const auto mapRegions = regions(mapSizes(l));
-    auto remapped = std::make_unique<ScratchFile>(options.scratchPath("remapped"), remappedRegions.back());
-    remapLevel(states, l, l == tileLeaf, childMap.get(), childMapRegions, *remapped, remappedRegions, options.threads,
+    auto remapped =
+        std::make_unique<ScratchFile>(options.scratchPath("remapped"), remappedRegions.back());
+    remapLevel(states, l, l == tileLeaf, childMap.get(), childMapRegions, *remapped,
+               remappedRegions, options.threads,
                options.interrupter ? *options.interrupter : Interrupter::never());
     childMap.reset();
     auto map = std::make_unique<ScratchFile>(options.scratchPath("map"), mapRegions.back());
     out.levelFiles[size_t(l)] = options.levelPath(g);
     const size_t buffer = bufferPerTile(states.size(), options.bufferBytes);
     out.bufferPerTile = buffer;
-    out.nodesPerLevel[size_t(g)] = l == tileLeaf ? mergeLeaves(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)], buffer)
-                                                 : mergeInterior(states.size(), *remapped, remappedRegions, *map, mapRegions, out.levelFiles[size_t(l)], buffer);
+    out.nodesPerLevel[size_t(g)] =
+        l == tileLeaf ? mergeLeaves(states.size(), *remapped, remappedRegions, *map, mapRegions,
+                                    out.levelFiles[size_t(l)], buffer)
+                      : mergeInterior(states.size(), *remapped, remappedRegions, *map, mapRegions,
+                                      out.levelFiles[size_t(l)], buffer);
     remapped.reset();
     childMap = std::move(map);
     childMapRegions = mapRegions;

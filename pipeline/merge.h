@@ -41,10 +41,11 @@ struct MergedDag {
 };
 
 struct MergeOptions {
-  std::function<std::string(int)> levelPath;            // the file for merged global level g
-  std::function<std::string(const std::string&)> scratchPath;  // a scratch file by name (removed when done)
-  std::function<void(int)> onLevel;                     // after each level (progress, crash points)
-  int threads = 1;                                      // for pass A
+  std::function<std::string(int)> levelPath;  // the file for merged global level g
+  std::function<std::string(const std::string&)>
+      scratchPath;                   // a scratch file by name (removed when done)
+  std::function<void(int)> onLevel;  // after each level (progress, crash points)
+  int threads = 1;                   // for pass A
   // Pass B's buffers, every tile's read and map buffers together
   // (MemoryPlan::mergeBuffers); the output does not depend on it.
   uint64_t bufferBytes = uint64_t{16} << 20;
@@ -52,6 +53,7 @@ struct MergeOptions {
   const Interrupter* interrupter = nullptr;
 };
 
-MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles, const MergeOptions& options);
+MergedDag mergeTileDags(const TileGrid& grid, const std::vector<TileDagFile>& tiles,
+                        const MergeOptions& options);
 
 }  // namespace svodag

@@ -26,7 +26,8 @@ static_assert(sizeof(Triangle) == 72, "bins hold triangles as 9 doubles");
 
 // The cells a triangle may set in any mode, one cell wider than needed on
 // each side (a triangle in a bin too many costs a little time, never a voxel).
-bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gridSize, int64_t lo[3], int64_t hi[3]) {
+bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gridSize,
+                 int64_t lo[3], int64_t hi[3]) {
   for (int a = 0; a < 3; ++a) {
     double mn = INFINITY, mx = -INFINITY;
     for (const Point3& p : t.v) {
@@ -36,7 +37,8 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
       mn = std::min(mn, u), mx = std::max(mx, u);
     }
     if (mx < -1 || mn > double(gridSize) + 1) return false;  // outside the grid
-    mn = std::clamp(mn, -4.0, double(gridSize) + 4), mx = std::clamp(mx, -4.0, double(gridSize) + 4);
+    mn = std::clamp(mn, -4.0, double(gridSize) + 4),
+    mx = std::clamp(mx, -4.0, double(gridSize) + 4);
     lo[a] = std::clamp<int64_t>(int64_t(std::floor(mn)) - 2, 0, gridSize - 1);
     hi[a] = std::clamp<int64_t>(int64_t(std::floor(mx)) + 2, 0, gridSize - 1);
   }
@@ -50,7 +52,8 @@ bool cellRangeOf(const Triangle& t, const WorldTransform& transform, int64_t gri
 // A zero axis separates nothing and is skipped, so a zero-area triangle is
 // tested as its segment. A triangle whose bounding box spans many tiles
 // (a diagonal: 64^3 tiles for 64 it crosses) goes only to those it nears.
-bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo[3], const int64_t hi[3], bool columnsOnly) {
+bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo[3],
+                 const int64_t hi[3], bool columnsOnly) {
   double centre[3], half[3];
   for (int a = 0; a < 3; ++a) {
     centre[a] = 0.5 * (double(lo[a]) + double(hi[a]));
@@ -60,11 +63,13 @@ bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo
     if (axis[0] == 0 && axis[1] == 0 && axis[2] == 0) return false;
     double tMin = INFINITY, tMax = -INFINITY, magnitude = 0;
     for (const auto& p : v) {
-      const double t = axis[0] * (p[0] - centre[0]) + axis[1] * (p[1] - centre[1]) + axis[2] * (p[2] - centre[2]);
+      const double t = axis[0] * (p[0] - centre[0]) + axis[1] * (p[1] - centre[1]) +
+                       axis[2] * (p[2] - centre[2]);
       tMin = std::min(tMin, t), tMax = std::max(tMax, t);
       for (int a = 0; a < 3; ++a) magnitude += std::abs(axis[a] * (p[a] - centre[a]));
     }
-    const double radius = half[0] * std::abs(axis[0]) + half[1] * std::abs(axis[1]) + half[2] * std::abs(axis[2]);
+    const double radius =
+        half[0] * std::abs(axis[0]) + half[1] * std::abs(axis[1]) + half[2] * std::abs(axis[2]);
     const double slack = 1e-9 * (magnitude + radius);
     return tMin > radius + slack || tMax < -radius - slack;
   };
@@ -80,10 +85,13 @@ bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo
     }
     return true;
   }
-  const double normal[3] = {e[0][1] * e[1][2] - e[0][2] * e[1][1], e[0][2] * e[1][0] - e[0][0] * e[1][2], e[0][0] * e[1][1] - e[0][1] * e[1][0]};
+  const double normal[3] = {e[0][1] * e[1][2] - e[0][2] * e[1][1],
+                            e[0][2] * e[1][0] - e[0][0] * e[1][2],
+                            e[0][0] * e[1][1] - e[0][1] * e[1][0]};
   if (separated(normal)) return false;
   for (const auto& d : e) {
-    const double axes[3][3] = {{0, -d[2], d[1]}, {d[2], 0, -d[0]}, {-d[1], d[0], 0}};  // d x each box axis
+    const double axes[3][3] = {
+        {0, -d[2], d[1]}, {d[2], 0, -d[0]}, {-d[1], d[0], 0}};  // d x each box axis
     for (const auto& axis : axes)
       if (separated(axis)) return false;
   }
@@ -92,9 +100,11 @@ bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo
 
 }  // namespace
 
-TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
-                                         std::string binsPath, uint64_t bufferBytes)
-    : grid_(grid), transform_(transform), by_(by),
+TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform,
+                                         BinBy by, std::string binsPath, uint64_t bufferBytes)
+    : grid_(grid),
+      transform_(transform),
+      by_(by),
       bufferRecords_(std::max<size_t>(kFirstBufferRecords, bufferBytes / sizeof(Record))),
       bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {}
 
@@ -112,18 +122,21 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
     const bool oneBin = lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2];
     std::array<std::array<double, 3>, 3> v{};
     for (int i = 0; i < 3 && !oneBin; ++i)
-      for (int a = 0; a < 3; ++a) v[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
+      for (int a = 0; a < 3; ++a)
+        v[i][a] = (t.v[i][a] - transform_.origin[a]) / transform_.voxelSize;
     for (int64_t tx = lo[0]; tx <= hi[0]; ++tx)
       for (int64_t ty = lo[1]; ty <= hi[1]; ++ty)
         for (int64_t tz = lo[2]; tz <= hi[2]; ++tz) {
           if (!oneBin) {
             // The tile's closed cells span [t << k, (t + 1) << k] in voxel units.
             const int64_t boxLo[3] = {tx << k, ty << k, by_ == BinBy::Column ? 0 : tz << k};
-            const int64_t boxHi[3] = {(tx + 1) << k, (ty + 1) << k, by_ == BinBy::Column ? gridSize : (tz + 1) << k};
+            const int64_t boxHi[3] = {(tx + 1) << k, (ty + 1) << k,
+                                      by_ == BinBy::Column ? gridSize : (tz + 1) << k};
             if (!mayTouchBox(v, boxLo, boxHi, by_ == BinBy::Column)) continue;
           }
-          const uint64_t bin = by_ == BinBy::Column ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
-                                                    : grid_.tileIndex(tx, ty, tz);
+          const uint64_t bin = by_ == BinBy::Column
+                                   ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
+                                   : grid_.tileIndex(tx, ty, tz);
           if (buffer_.size() == buffer_.capacity() && !grow()) flush();
           buffer_.push_back({bin, t});
         }
@@ -146,12 +159,15 @@ void TrianglePartitioner::flush() {
   if (buffer_.empty()) return;
   // In place: the order within a bin does not matter (voxels are a set), and
   // a stable sort would allocate a second buffer.
-  std::sort(buffer_.begin(), buffer_.end(), [](const Record& a, const Record& b) { return a.bin < b.bin; });
+  std::sort(buffer_.begin(), buffer_.end(),
+            [](const Record& a, const Record& b) { return a.bin < b.bin; });
   std::vector<Triangle> out;
   out.reserve(std::min<size_t>(buffer_.size(), 1 << 14));
   for (size_t i = 0; i < buffer_.size();) {
     size_t end = i;
-    while (end < buffer_.size() && buffer_[end].bin == buffer_[i].bin && end - i < kMaxExtentTriangles) ++end;
+    while (end < buffer_.size() && buffer_[end].bin == buffer_[i].bin &&
+           end - i < kMaxExtentTriangles)
+      ++end;
     const uint64_t offset = bins_->written();
     XXH3_state_t* state = XXH3_createState();
     XXH3_64bits_reset(state);
@@ -161,7 +177,8 @@ void TrianglePartitioner::flush() {
       XXH3_64bits_update(state, out.data(), out.size() * kRecordBytes);
       bins_->write(out.data(), out.size() * kRecordBytes);
     }
-    extents_.insert(extents_.end(), {buffer_[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
+    extents_.insert(extents_.end(),
+                    {buffer_[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
     XXH3_freeState(state);
     summary_.records += end - i;
     i = end;
@@ -194,10 +211,12 @@ PartitionSummary TrianglePartitioner::finish() {
 }
 
 TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
-  auto corrupt = [&](const std::string& fault) { throw Error(ErrorKind::Format, binsPath + ": " + fault); };
+  auto corrupt = [&](const std::string& fault) {
+    throw Error(ErrorKind::Format, binsPath + ": " + fault);
+  };
   fd_ = ::open(binsPath.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd_ < 0) throwIoError(binsPath, "cannot open", errno);
-  struct stat st{};
+  struct stat st {};
   if (::fstat(fd_, &st) != 0) throwIoError(binsPath, "cannot stat", errno);
   const uint64_t fileBytes = uint64_t(st.st_size);
   uint64_t indexOffset = 0;
@@ -206,10 +225,12 @@ TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
   if (indexOffset > fileBytes - 32) corrupt("the bin index offset points outside the file");
   std::vector<uint8_t> index(size_t(fileBytes - 8 - indexOffset));
   readExactlyAt(fd_, binsPath, index.data(), index.size(), indexOffset);
-  if (std::memcmp(index.data(), kIndexMagic, 8) != 0) corrupt("no bin index at byte " + std::to_string(indexOffset));
+  if (std::memcmp(index.data(), kIndexMagic, 8) != 0)
+    corrupt("no bin index at byte " + std::to_string(indexOffset));
   uint64_t count = 0, stored = 0;
   std::memcpy(&count, index.data() + 8, 8);
-  if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32) corrupt("truncated or overlong bin index");
+  if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32)
+    corrupt("truncated or overlong bin index");
   std::memcpy(&stored, index.data() + index.size() - 8, 8);
   if (XXH3_64bits(index.data(), index.size() - 8) != stored) corrupt("bin index checksum mismatch");
   indexChecksum_ = stored;
@@ -225,9 +246,11 @@ TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
       corrupt("extent " + std::to_string(i) + " lies outside the triangles");
     entries[i] = {w[0], {w[1], w[2], w[3]}};
   }
-  std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.bin < b.bin; });
+  std::stable_sort(entries.begin(), entries.end(),
+                   [](const Entry& a, const Entry& b) { return a.bin < b.bin; });
   for (const Entry& e : entries) {
-    if (binIds_.empty() || binIds_.back() != e.bin) binIds_.push_back(e.bin), extents_.emplace_back();
+    if (binIds_.empty() || binIds_.back() != e.bin)
+      binIds_.push_back(e.bin), extents_.emplace_back();
     extents_.back().push_back(e.extent);
   }
 }
@@ -250,7 +273,8 @@ void TriangleBins::verify() const {
   for (uint64_t bin : binIds_) read(bin, [](std::span<const Triangle>) {});
 }
 
-void TriangleBins::read(uint64_t bin, const std::function<void(std::span<const Triangle>)>& use) const {
+void TriangleBins::read(uint64_t bin,
+                        const std::function<void(std::span<const Triangle>)>& use) const {
   const auto it = std::lower_bound(binIds_.begin(), binIds_.end(), bin);
   if (it == binIds_.end() || *it != bin) return;
   // A whole extent is read and checked before any of it is used: a torn or
@@ -262,8 +286,9 @@ void TriangleBins::read(uint64_t bin, const std::function<void(std::span<const T
     const size_t total = e.triangles * kRecordBytes;
     readExactlyAt(fd_, binsPath_, bytes, total, e.offset);
     if (XXH3_64bits(bytes, total) != e.checksum)
-      throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." + std::to_string(e.offset + total) +
-                                         " (bin " + std::to_string(bin) + "): checksum mismatch");
+      throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." +
+                                         std::to_string(e.offset + total) + " (bin " +
+                                         std::to_string(bin) + "): checksum mismatch");
     use(batch);
   }
 }

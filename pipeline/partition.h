@@ -23,10 +23,10 @@ namespace svodag {
 enum class BinBy { Tile, Column };
 
 struct PartitionSummary {
-  uint64_t triangles = 0;   // triangles added
-  uint64_t records = 0;     // triangles written (a triangle is written once per bin it meets)
-  uint64_t bins = 0;        // bins that hold a triangle
-  uint64_t binBytes = 0;      // the file's size
+  uint64_t triangles = 0;  // triangles added
+  uint64_t records = 0;    // triangles written (a triangle is written once per bin it meets)
+  uint64_t bins = 0;       // bins that hold a triangle
+  uint64_t binBytes = 0;   // the file's size
   uint64_t indexChecksum = 0;
 };
 
@@ -34,8 +34,8 @@ class AtomicFileWriter;
 
 class TrianglePartitioner {
  public:
-  TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by, std::string binsPath,
-                      uint64_t bufferBytes);
+  TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
+                      std::string binsPath, uint64_t bufferBytes);
   ~TrianglePartitioner();
 
   void add(std::span<const Triangle> triangles);

@@ -14,10 +14,14 @@ namespace {
 // Ordered, so that "event" and "stage" lead each line for a human skimming it.
 using Json = nlohmann::ordered_json;
 
-double seconds(std::chrono::steady_clock::duration d) { return std::chrono::duration<double>(d).count(); }
+double seconds(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
 
 // Divides by the integer count of steps, so 65.1 prints as 65.1, not 65.10000000000001.
-double roundTo(double value, double stepsPerUnit) { return std::round(value * stepsPerUnit) / stepsPerUnit; }
+double roundTo(double value, double stepsPerUnit) {
+  return std::round(value * stepsPerUnit) / stepsPerUnit;
+}
 
 uint64_t perSecond(double rate) { return static_cast<uint64_t>(std::llround(rate)); }
 
@@ -37,7 +41,9 @@ std::string humanRate(double perSecond, const char* unit) {
   } else if (perSecond >= 1e3) {
     perSecond /= 1e3, prefix = "k";
   }
-  const char* pattern = perSecond < 10 ? "%.2f %s%s/s" : perSecond < 100 ? "%.1f %s%s/s" : "%.0f %s%s/s";
+  const char* pattern = perSecond < 10    ? "%.2f %s%s/s"
+                        : perSecond < 100 ? "%.1f %s%s/s"
+                                          : "%.0f %s%s/s";
   return formatted(pattern, perSecond, prefix, unit);
 }
 
@@ -51,7 +57,8 @@ std::string humanSeconds(double s) {
   if (s < 60) return formatted("%.1fs", s);
   const auto whole = static_cast<uint64_t>(s);
   if (whole < 3600) return formatted("%" PRIu64 "m%02" PRIu64 "s", whole / 60, whole % 60);
-  return formatted("%" PRIu64 "h%02" PRIu64 "m%02" PRIu64 "s", whole / 3600, whole / 60 % 60, whole % 60);
+  return formatted("%" PRIu64 "h%02" PRIu64 "m%02" PRIu64 "s", whole / 3600, whole / 60 % 60,
+                   whole % 60);
 }
 
 std::string humanMemory(const MemoryUse& memory) {
@@ -61,7 +68,9 @@ std::string humanMemory(const MemoryUse& memory) {
 
 // A stage name or summary string that is not UTF-8 must not throw, least of
 // all on the reporter thread: such bytes print as U+FFFD.
-std::string dumpLine(const Json& line) { return line.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n"; }
+std::string dumpLine(const Json& line) {
+  return line.dump(-1, ' ', false, Json::error_handler_t::replace) + "\n";
+}
 
 }  // namespace
 
@@ -146,7 +155,8 @@ void Progress::finish(const std::string& summaryJsonObject) {
     } catch (const Json::exception& e) {
       throw Error(ErrorKind::Internal, std::string("progress summary is not JSON: ") + e.what());
     }
-    if (!summary.is_object()) throw Error(ErrorKind::Internal, "progress summary is not a JSON object");
+    if (!summary.is_object())
+      throw Error(ErrorKind::Internal, "progress summary is not a JSON object");
   }
   {
     std::lock_guard guard(lock_);
@@ -187,7 +197,8 @@ void Progress::report() {
     // Any begin or end restarts the wait, so a stage's first tick comes a
     // full interval after its begin line rather than on the old schedule.
     const uint64_t serial = stageSerial_;
-    if (wake_.wait_for(lock, interval_, [&] { return stopping_ || stageSerial_ != serial; })) continue;
+    if (wake_.wait_for(lock, interval_, [&] { return stopping_ || stageSerial_ != serial; }))
+      continue;
     printLocked(Event::Tick);
   }
 }
@@ -201,17 +212,23 @@ void Progress::printLocked(Event event) {
     const uint64_t voxels = voxels_.load(std::memory_order_relaxed);
     const MemoryUse memory = currentMemoryUse();
     const bool knowPercent = total_ > 0;
-    const double percent = knowPercent ? 100.0 * static_cast<double>(done) / static_cast<double>(total_) : 0.0;
+    const double percent =
+        knowPercent ? 100.0 * static_cast<double>(done) / static_cast<double>(total_) : 0.0;
     // ETA from the stage's own rate so far; unknown until something is done.
     const bool knowEta = event == Event::Tick && knowPercent && done > 0;
-    const double eta = knowEta && done < total_ ? elapsed * static_cast<double>(total_ - done) / static_cast<double>(done) : 0.0;
+    const double eta = knowEta && done < total_ ? elapsed * static_cast<double>(total_ - done) /
+                                                      static_cast<double>(done)
+                                                : 0.0;
     const double triangleRate = elapsed > 0 ? triangles / elapsed : 0.0;
     const double voxelRate = elapsed > 0 ? voxels / elapsed : 0.0;
 
     std::string line;
     if (format_ == ProgressFormat::Json) {
-      const char* name = event == Event::Begin ? "stage_begin" : event == Event::End ? "stage_end" : "progress";
-      Json j = {{"event", name}, {"stage", stage_}, {"done", done}, {"total", total_}, {"unit", unit_}};
+      const char* name = event == Event::Begin ? "stage_begin"
+                         : event == Event::End ? "stage_end"
+                                               : "progress";
+      Json j = {
+          {"event", name}, {"stage", stage_}, {"done", done}, {"total", total_}, {"unit", unit_}};
       j["percent"] = knowPercent ? Json(roundTo(percent, 10)) : Json(nullptr);
       j["elapsed_s"] = roundTo(elapsed, 1000);
       if (event == Event::Tick) j["eta_s"] = knowEta ? Json(roundTo(eta, 10)) : Json(nullptr);

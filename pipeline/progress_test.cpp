@@ -46,21 +46,24 @@ class Capture {
   std::vector<std::string> lines() const {
     std::vector<std::string> result;
     const std::string text = this->text();
-    for (size_t start = 0, end; (end = text.find('\n', start)) != std::string::npos; start = end + 1)
+    for (size_t start = 0, end; (end = text.find('\n', start)) != std::string::npos;
+         start = end + 1)
       result.push_back(text.substr(start, end - start));
     return result;
   }
 
   std::vector<json> jsonLines() const {
     std::vector<json> result;
-    for (const auto& line : lines()) result.push_back(json::parse(line));  // throws if any is not whole
+    for (const auto& line : lines())
+      result.push_back(json::parse(line));  // throws if any is not whole
     return result;
   }
 
   // Polls until `found` holds for some line; generous, for loaded machines.
   template <class Found>
   bool waitFor(Found found) const {
-    for (auto deadline = std::chrono::steady_clock::now() + 10s; std::chrono::steady_clock::now() < deadline;) {
+    for (auto deadline = std::chrono::steady_clock::now() + 10s;
+         std::chrono::steady_clock::now() < deadline;) {
       for (const auto& line : lines())
         if (found(line)) return true;
       std::this_thread::sleep_for(5ms);
@@ -106,8 +109,9 @@ TEST(Progress, JsonLinesCarryStageCountsAndSummary) {
     progress.advance(50);
     progress.addTriangles(1'000'000);
     progress.addVoxels(5'000'000);
-    ASSERT_TRUE(capture.waitFor(
-        [](const std::string& line) { return isEvent(line, "progress") && line.find("\"done\":50,") != std::string::npos; }));
+    ASSERT_TRUE(capture.waitFor([](const std::string& line) {
+      return isEvent(line, "progress") && line.find("\"done\":50,") != std::string::npos;
+    }));
     progress.advance(50);
     progress.endStage();
     progress.finish(R"({"dag_nodes":12,"event":"ignored"})");
@@ -122,7 +126,8 @@ TEST(Progress, JsonLinesCarryStageCountsAndSummary) {
   EXPECT_EQ(lines.front()["unit"], "tiles");
 
   // A loaded machine may tick before advance(50); take the first tick after.
-  const auto half = std::find_if(lines.begin(), lines.end(), [](const json& j) { return j["done"] == 50; });
+  const auto half =
+      std::find_if(lines.begin(), lines.end(), [](const json& j) { return j["done"] == 50; });
   ASSERT_NE(half, lines.end());
   const json& tick = *half;
   EXPECT_EQ(tick["event"], "progress");
@@ -245,15 +250,17 @@ TEST(Progress, HumanLinesReadAsDocumented) {
     progress.beginStage("tiles", 278, "tiles");
     progress.advance(120);
     progress.addTriangles(2'000'000);
-    ASSERT_TRUE(capture.waitFor([](const std::string& line) { return line.find("120/278") != std::string::npos; }));
+    ASSERT_TRUE(capture.waitFor(
+        [](const std::string& line) { return line.find("120/278") != std::string::npos; }));
     progress.advance(158);
     progress.finish(R"({"dag_nodes":12,"output":"out.svdag"})");
   }
   const auto lines = capture.lines();
   ASSERT_GE(lines.size(), 4u);
   EXPECT_EQ(lines[0].rfind("[tiles] start  278 tiles  RSS ", 0), 0u) << lines[0];
-  const auto tick = std::find_if(lines.begin(), lines.end(),
-                                 [](const std::string& line) { return line.find("120/278") != std::string::npos; });
+  const auto tick = std::find_if(lines.begin(), lines.end(), [](const std::string& line) {
+    return line.find("120/278") != std::string::npos;
+  });
   ASSERT_NE(tick, lines.end());
   EXPECT_EQ(tick->rfind("[tiles] 43.2% 120/278 tiles  elapsed ", 0), 0u) << *tick;
   EXPECT_NE(tick->find("  ETA "), std::string::npos) << *tick;
@@ -264,7 +271,8 @@ TEST(Progress, HumanLinesReadAsDocumented) {
   EXPECT_EQ(end.rfind("[tiles] done 100.0% 278/278 tiles  elapsed ", 0), 0u) << end;
   EXPECT_EQ(end.find("ETA"), std::string::npos) << end;
   EXPECT_EQ(lines.back().rfind("[done] in ", 0), 0u) << lines.back();
-  EXPECT_NE(lines.back().find("  dag_nodes 12  output out.svdag"), std::string::npos) << lines.back();
+  EXPECT_NE(lines.back().find("  dag_nodes 12  output out.svdag"), std::string::npos)
+      << lines.back();
 }
 
 TEST(Progress, RejectsASummaryThatIsNotAnObject) {

@@ -98,7 +98,8 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
   checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
   c.interrupter.check("before the partition");
   c.progress.beginStage("partition", report.triangles, "triangles");
-  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(), c.memory.partitionBuffer);
+  TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(),
+                                  c.memory.partitionBuffer);
   std::vector<Triangle> batch;
   for (const InputFile* input : goodInputs) {
     auto stream = openTriangleStream(*input, c.read);

@@ -11,8 +11,8 @@
 namespace svodag {
 
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
-                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path,
-                      uint64_t memoryShare) {
+                      const WorldTransform& transform, VoxelMode mode, Fill fill,
+                      const std::string& path, uint64_t memoryShare) {
   Voxelizer voxelizer(transform, grid.depth, mode, fill);
   if (memoryShare > 0) voxelizer.setMemoryLimit(memoryShare);
   const auto first = grid.firstCell(tile);
@@ -39,12 +39,18 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
     dag = reduceToDag(svo);
   }
   WorldTransform tileTransform = transform;
-  for (int a = 0; a < 3; ++a) tileTransform.origin[a] = transform.origin[a] + double(first[a]) * transform.voxelSize;
-  const nlohmann::json meta = {{"tool", "svodag"}, {"tool_version", SVODAG_VERSION}, {"tile", tile},
-                               {"grid_depth", grid.depth}, {"tile_depth", grid.tileDepth}};
+  for (int a = 0; a < 3; ++a)
+    tileTransform.origin[a] = transform.origin[a] + double(first[a]) * transform.voxelSize;
+  const nlohmann::json meta = {{"tool", "svodag"},
+                               {"tool_version", SVODAG_VERSION},
+                               {"tile", tile},
+                               {"grid_depth", grid.depth},
+                               {"tile_depth", grid.tileDepth}};
   // Unflushed: a rerun checks the tile against its journal checksum anyway,
   // and a flush per tile costs more than many tiles take to build.
-  outcome.headerChecksum = writeSvdag(path, dag.view(), tileTransform, jsonText(meta), {.flushToDisk = false, .afterSection = {}, .beforeRename = {}});
+  outcome.headerChecksum =
+      writeSvdag(path, dag.view(), tileTransform, jsonText(meta),
+                 {.flushToDisk = false, .afterSection = {}, .beforeRename = {}});
   outcome.fileBytes = std::filesystem::file_size(path);
   return outcome;
 }

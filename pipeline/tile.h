@@ -25,7 +25,7 @@ struct TileOutcome {
 // memoryShare (0: none): the bytes this tile's voxels may take; a tile that
 // needs more throws MemoryShareExceeded before it takes them.
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
-                      const WorldTransform& transform, VoxelMode mode, Fill fill, const std::string& path,
-                      uint64_t memoryShare = 0);
+                      const WorldTransform& transform, VoxelMode mode, Fill fill,
+                      const std::string& path, uint64_t memoryShare = 0);
 
 }  // namespace svodag

@@ -20,7 +20,8 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string scratch(const std::string& name) {
-  return (fs::temp_directory_path() / ("svodag-tiled-" + std::to_string(::getpid()) + "-" + name)).string();
+  return (fs::temp_directory_path() / ("svodag-tiled-" + std::to_string(::getpid()) + "-" + name))
+      .string();
 }
 
 std::vector<char> bytesOf(const std::string& path) {
@@ -42,17 +43,18 @@ BuildOptions optionsFor(const std::string& input, const std::string& output, int
 // vertex on the corner where eight tiles meet, edges along tile edges, and
 // a closed box that straddles the middle of the grid for solid fill.
 TriangleMesh tileBoundaryMesh() {
-  TriangleMesh m = testing::box({8, 16, 8}, {48, 40, 56});  // faces on the planes x = 8, 48, y = 16, 40, ...
+  TriangleMesh m =
+      testing::box({8, 16, 8}, {48, 40, 56});  // faces on the planes x = 8, 48, y = 16, 40, ...
   auto add = [&](std::array<double, 3> a, std::array<double, 3> b, std::array<double, 3> c) {
     const uint32_t n = uint32_t(m.vertices.size());
     m.vertices.push_back(a), m.vertices.push_back(b), m.vertices.push_back(c);
     m.triangles.push_back({n, n + 1, n + 2});
   };
-  add({0, 0, 0}, {0, 0, 0}, {0, 0, 0});        // the grid's corners: a point...
+  add({0, 0, 0}, {0, 0, 0}, {0, 0, 0});  // the grid's corners: a point...
   add({64, 64, 64}, {64, 64, 64}, {64, 64, 64});
-  add({32, 32, 32}, {60, 33.5, 32}, {32, 61, 2.25});  // from the corner of eight tiles
-  add({16, 16, 0}, {16, 16, 64}, {16, 16.0, 30});     // along a tile edge (zero area)
-  add({0, 32, 5}, {64, 32, 5}, {30, 32, 60});         // in the tile plane y = 32
+  add({32, 32, 32}, {60, 33.5, 32}, {32, 61, 2.25});             // from the corner of eight tiles
+  add({16, 16, 0}, {16, 16, 64}, {16, 16.0, 30});                // along a tile edge (zero area)
+  add({0, 32, 5}, {64, 32, 5}, {30, 32, 60});                    // in the tile plane y = 32
   add({3.3, 60.1, 7.7}, {61.2, 2.9, 55.5}, {31.9, 31.9, 33.1});  // across many tiles
   return m;
 }
@@ -69,7 +71,9 @@ class TiledBuild : public ::testing::Test {
   void TearDown() override {
     std::error_code error;
     for (const auto& entry : fs::directory_iterator(fs::temp_directory_path(), error))
-      if (entry.path().filename().string().rfind("svodag-tiled-" + std::to_string(::getpid()), 0) == 0) fs::remove_all(entry.path(), error);
+      if (entry.path().filename().string().rfind("svodag-tiled-" + std::to_string(::getpid()), 0) ==
+          0)
+        fs::remove_all(entry.path(), error);
   }
 
   // Builds in memory and tiled at every tile depth from the whole grid down
@@ -85,16 +89,19 @@ class TiledBuild : public ::testing::Test {
         BuildOptions t = o;
         t.tileDepth = tileDepth;
         t.threads = threads;
-        t.output = scratch(name + "-tiled-" + std::to_string(tileDepth) + "-" + std::to_string(threads) + ".svdag");
+        t.output = scratch(name + "-tiled-" + std::to_string(tileDepth) + "-" +
+                           std::to_string(threads) + ".svdag");
         const BuildReport r = build(t);
         EXPECT_EQ(r.tileDepth, tileDepth);
         EXPECT_EQ(r.voxels, memory.voxels);
         EXPECT_EQ(r.svoNodes, memory.svoNodes) << "the octree's nodes, above the tiles included";
         EXPECT_EQ(r.dagNodes, memory.dagNodes);
-        EXPECT_EQ(bytesOf(t.output), expected) << name << ": tile depth " << tileDepth << ", " << threads << " threads";
+        EXPECT_EQ(bytesOf(t.output), expected)
+            << name << ": tile depth " << tileDepth << ", " << threads << " threads";
         const SvdagFile file = SvdagFile::open(t.output);  // full validation
         EXPECT_EQ(findMinimalityFault(file.contents().dag), "");
-        EXPECT_FALSE(fs::exists(t.output + ".work")) << "the default work directory is removed when done";
+        EXPECT_FALSE(fs::exists(t.output + ".work"))
+            << "the default work directory is removed when done";
       }
   }
 
@@ -176,14 +183,16 @@ TEST_F(TiledBuild, ResumeKeepsGoodTilesAndRebuildsCorruptOnes) {
   // The bins are kept with --keep-work; one flipped triangle byte must send
   // the rerun back to partitioning, not into a tile.
   {
-    std::fstream f(o.workDir + "/bins/triangles.bin", std::ios::in | std::ios::out | std::ios::binary);
+    std::fstream f(o.workDir + "/bins/triangles.bin",
+                   std::ios::in | std::ios::out | std::ios::binary);
     f.seekp(1000);
     f.put('\x5a');
   }
   const BuildReport second = build(o);
   EXPECT_EQ(bytesOf(o.output), expected);
   EXPECT_EQ(second.tilesBuilt, 2u) << "all but the two damaged tiles are kept";
-  EXPECT_EQ(second.tilesReused + 2, first.tiles) << "reused counts the tiles that hold voxels, as tiles does";
+  EXPECT_EQ(second.tilesReused + 2, first.tiles)
+      << "reused counts the tiles that hold voxels, as tiles does";
   EXPECT_EQ(second.tiles, first.tiles);
 }
 
@@ -199,7 +208,8 @@ TEST_F(TiledBuild, ChangedParametersOrInputsAreRefusedUnlessForced) {
     FAIL() << "a different depth in the same work directory must be refused";
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Usage);
-    EXPECT_NE(std::string(e.what()).find("parameters.depth: 8 before, 9 now"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("parameters.depth: 8 before, 9 now"), std::string::npos)
+        << e.what();
   }
   // A changed input is named too.
   const std::string copy = scratch("refuse-input.ply");
@@ -249,7 +259,8 @@ TEST_F(TiledBuild, ASecondBuildInTheSameWorkDirectoryIsRefused) {
     WorkDir second(dir);
     FAIL() << "the work directory is locked";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("another build is using this work directory"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("another build is using this work directory"),
+              std::string::npos);
   }
 }
 
@@ -266,7 +277,8 @@ TEST(BuildSizes, ParseByteSizeAndTileDepth) {
   EXPECT_GE(chooseTileDepth(21, uint64_t{64} << 20, 2), 15);  // never more than 8^6 tiles
   // Solid tiles can be full: smaller ones, and fewer at once when forced large.
   EXPECT_EQ(chooseTileDepth(14, uint64_t{512} << 20, 2, false), 10);
-  EXPECT_EQ(chooseTileDepth(14, uint64_t{512} << 20, 2, true), 9);  // 2^21 full bricks: 128 MiB, the share
+  EXPECT_EQ(chooseTileDepth(14, uint64_t{512} << 20, 2, true),
+            9);  // 2^21 full bricks: 128 MiB, the share
   EXPECT_EQ(chooseTileDepth(16, uint64_t{512} << 20, 2, true), 9);  // 8^7 tiles at most
   EXPECT_EQ(tileThreads(10, uint64_t{512} << 20, 2, false), 2);
   EXPECT_EQ(tileThreads(12, uint64_t{512} << 20, 2, false), 1);  // 800 MB worst case: one at a time

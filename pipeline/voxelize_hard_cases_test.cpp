@@ -31,7 +31,8 @@ std::vector<uint64_t> oracle(const Vec3 v[3], int depth, uint64_t& pairs) {
     for (int64_t y = lo[1]; y <= hi[1]; ++y)
       for (int64_t z = lo[2]; z <= hi[2]; ++z) {
         ++pairs;
-        if (exactTriangleTouchesCell(v[0], v[1], v[2], {x, y, z})) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+        if (exactTriangleTouchesCell(v[0], v[1], v[2], {x, y, z}))
+          keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
       }
   std::sort(keys.begin(), keys.end());
   return keys;
@@ -44,7 +45,8 @@ Vec3 hardTriangle(std::mt19937_64& rng, int kind, double size, Vec3 out[3]) {
   std::uniform_int_distribution<int> cellOf(0, int(size));
   auto random = [&] { return Vec3{u(rng), u(rng), u(rng)}; };
   auto lattice = [&](double step) {
-    return Vec3{std::round(u(rng) / step) * step, std::round(u(rng) / step) * step, std::round(u(rng) / step) * step};
+    return Vec3{std::round(u(rng) / step) * step, std::round(u(rng) / step) * step,
+                std::round(u(rng) / step) * step};
   };
   switch (kind % 9) {
     case 0:  // generic
@@ -66,7 +68,8 @@ Vec3 hardTriangle(std::mt19937_64& rng, int kind, double size, Vec3 out[3]) {
       out[0] = random(), out[1] = random();
       const double t = std::uniform_real_distribution<double>(0, 1)(rng);
       const double eps = std::pow(10.0, -std::uniform_int_distribution<int>(6, 12)(rng));
-      for (int a = 0; a < 3; ++a) out[2][a] = out[0][a] + t * (out[1][a] - out[0][a]) + (a == 0 ? eps : 0);
+      for (int a = 0; a < 3; ++a)
+        out[2][a] = out[0][a] + t * (out[1][a] - out[0][a]) + (a == 0 ? eps : 0);
       break;
     }
     case 5: {  // needle: two vertices almost the same
@@ -79,7 +82,8 @@ Vec3 hardTriangle(std::mt19937_64& rng, int kind, double size, Vec3 out[3]) {
       break;
     case 7: {  // collinear vertices on a lattice line
       const Vec3 p = lattice(1), q = lattice(1);
-      for (int a = 0; a < 3; ++a) out[0][a] = p[a], out[1][a] = q[a], out[2][a] = p[a] + 0.5 * (q[a] - p[a]);
+      for (int a = 0; a < 3; ++a)
+        out[0][a] = p[a], out[1][a] = q[a], out[2][a] = p[a] + 0.5 * (q[a] - p[a]);
       break;
     }
     default: {  // touching the grid boundary, or spanning the whole grid
@@ -109,17 +113,19 @@ TEST(HardCases, ConservativeAgreesWithTheExactOracleOnAMillionPairs) {
     ++triangles;
     if (fast != exact) {
       ++disagreements;
-      ADD_FAILURE() << "triangle " << i << " (kind " << i % 9 << "): " << fast.size() << " voxels, oracle " << exact.size()
-                    << " at (" << v[0][0] << "," << v[0][1] << "," << v[0][2] << ") (" << v[1][0] << "," << v[1][1] << ","
-                    << v[1][2] << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
+      ADD_FAILURE() << "triangle " << i << " (kind " << i % 9 << "): " << fast.size()
+                    << " voxels, oracle " << exact.size() << " at (" << v[0][0] << "," << v[0][1]
+                    << "," << v[0][2] << ") (" << v[1][0] << "," << v[1][1] << "," << v[1][2]
+                    << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
       if (disagreements > 5) break;
     }
   }
   EXPECT_EQ(disagreements, 0u);
   EXPECT_GE(pairs, 1'000'000u);
   EXPECT_GT(exactTests, 0u);  // the hard cases do reach the exact fallback
-  std::printf("%llu triangles, %llu triangle/voxel pairs, %llu sent to the exact test, 0 disagreements\n",
-              (unsigned long long)triangles, (unsigned long long)pairs, (unsigned long long)exactTests);
+  std::printf(
+      "%llu triangles, %llu triangle/voxel pairs, %llu sent to the exact test, 0 disagreements\n",
+      (unsigned long long)triangles, (unsigned long long)pairs, (unsigned long long)exactTests);
 }
 
 TEST(HardCases, SliversWhoseComputedNormalIsNoiseStillMatchTheOracle) {
@@ -138,7 +144,9 @@ TEST(HardCases, SliversWhoseComputedNormalIsNoiseStillMatchTheOracle) {
     const double s = t(rng);
     for (int a = 0; a < 3; ++a) v[2][a] = v[0][a] + s * (v[1][a] - v[0][a]);
     v[2][i % 3] += 1e-12;
-    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 4)), oracle(v, 4, pairs)) << "sliver " << i;
+    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 4)),
+              oracle(v, 4, pairs))
+        << "sliver " << i;
   }
 }
 
@@ -152,7 +160,9 @@ TEST(HardCases, FarCoordinatesAtDepth21MatchTheOracle) {
     for (auto& p : v) p = {base[0] + u(rng), base[1] + u(rng), base[2] + u(rng)};
     if (i % 3 == 0) v[2][2] = v[1][2] = v[0][2] = std::round(v[0][2]);  // on a grid plane
     uint64_t pairs = 0;
-    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 21)), oracle(v, 21, pairs)) << "triangle " << i;
+    ASSERT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 21)),
+              oracle(v, 21, pairs))
+        << "triangle " << i;
   }
 }
 
@@ -164,11 +174,15 @@ TEST(HardCases, SolidFillSkipsRaysThatCrossAnOpenMeshOddly) {
                                         {11.249287397136303, 9.361623391421574, 6.1316795790077325},
                                         {8.954870898706124, 10.67022581393177, 9.832033891564798});
   VoxelizeStats stats;
-  EXPECT_EQ(voxelizeMesh(lone, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(), 0u);
+  EXPECT_EQ(
+      voxelizeMesh(lone, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(),
+      0u);
   // An open box (its top removed) has no inside either.
   TriangleMesh open = testing::box({2, 2, 2}, {12, 12, 12});
   open.triangles.erase(open.triangles.begin() + 2, open.triangles.begin() + 4);  // the z = 12 face
-  EXPECT_EQ(voxelizeMesh(open, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(), 0u);
+  EXPECT_EQ(
+      voxelizeMesh(open, kUnitGrid, 4, VoxelMode::Conservative, Fill::Solid, &stats).voxelCount(),
+      0u);
   EXPECT_EQ(stats.openRays, 100u);
 }
 
@@ -178,7 +192,9 @@ TEST(HardCases, ExactModeIsTheOracle) {
     Vec3 v[3];
     hardTriangle(rng, i, 8.0, v);
     uint64_t pairs = 0;
-    EXPECT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 3, VoxelMode::Exact)), oracle(v, 3, pairs)) << i;
+    EXPECT_EQ(keysOf(voxelizeMesh(oneTriangle(v[0], v[1], v[2]), kUnitGrid, 3, VoxelMode::Exact)),
+              oracle(v, 3, pairs))
+        << i;
   }
 }
 
@@ -187,7 +203,8 @@ TEST(HardCases, TriangleAlongAVoxelEdgeTouchesAllFourCells) {
   const VoxelSet set = voxelizeMesh(oneTriangle({2, 3, 1.5}, {2, 3, 2.5}, {2, 3, 2}), kUnitGrid, 3);
   EXPECT_EQ(set.voxelCount(), 4u * 2u);
   // A vertex exactly on a voxel corner touches the eight cells around it.
-  EXPECT_EQ(voxelizeMesh(oneTriangle({4, 4, 4}, {4, 4, 4}, {4, 4, 4}), kUnitGrid, 3).voxelCount(), 8u);
+  EXPECT_EQ(voxelizeMesh(oneTriangle({4, 4, 4}, {4, 4, 4}, {4, 4, 4}), kUnitGrid, 3).voxelCount(),
+            8u);
 }
 
 TEST(HardCases, SliverOfAreaOneTrillionthStillTouchesItsCells) {
@@ -198,17 +215,21 @@ TEST(HardCases, SliverOfAreaOneTrillionthStillTouchesItsCells) {
   const VoxelSet segment = voxelizeMesh(oneTriangle(a, b, b), kUnitGrid, 3);
   EXPECT_GT(segment.voxelCount(), 7u);
   const std::vector<uint64_t> sliverKeys = voxelKeys(sliver);
-  for (uint64_t key : voxelKeys(segment)) EXPECT_TRUE(std::binary_search(sliverKeys.begin(), sliverKeys.end(), key));
+  for (uint64_t key : voxelKeys(segment))
+    EXPECT_TRUE(std::binary_search(sliverKeys.begin(), sliverKeys.end(), key));
 }
 
 TEST(HardCases, GridBoundaryAndWholeGridTriangles) {
   // A face on the grid's outer plane x = 0 touches only the cells x = 0 inside the grid:
   // the (y, z) cells with y + z <= 8, that is 8 + 8 + 7 + 6 + 5 + 4 + 3 + 2.
-  EXPECT_EQ(voxelizeMesh(oneTriangle({0, 0, 0}, {0, 8, 0}, {0, 0, 8}), kUnitGrid, 3).voxelCount(), 43u);
+  EXPECT_EQ(voxelizeMesh(oneTriangle({0, 0, 0}, {0, 8, 0}, {0, 0, 8}), kUnitGrid, 3).voxelCount(),
+            43u);
   // The far plane x = 8: the cells x = 7 only.
-  EXPECT_EQ(voxelizeMesh(oneTriangle({8, 0, 0}, {8, 8, 0}, {8, 0, 8}), kUnitGrid, 3).voxelCount(), 43u);
+  EXPECT_EQ(voxelizeMesh(oneTriangle({8, 0, 0}, {8, 8, 0}, {8, 0, 8}), kUnitGrid, 3).voxelCount(),
+            43u);
   // A triangle far larger than the grid cuts it as its plane does.
-  const VoxelSet big = voxelizeMesh(oneTriangle({-1e6, -1e6, 4}, {1e6, -1e6, 4}, {0, 1e6, 4}), kUnitGrid, 3);
+  const VoxelSet big =
+      voxelizeMesh(oneTriangle({-1e6, -1e6, 4}, {1e6, -1e6, 4}, {0, 1e6, 4}), kUnitGrid, 3);
   EXPECT_EQ(big.voxelCount(), 2u * 64u);
 }
 
@@ -224,7 +245,8 @@ TEST(HardCases, FarFromTheOriginGivesTheSameVoxels) {
   const Vec3 shift{500000.0, 5000000.0, 0.0};
   for (auto& v : moved.vertices)
     for (int a = 0; a < 3; ++a) v[a] += shift[a];
-  const WorldTransform far{{near.origin[0] + shift[0], near.origin[1] + shift[1], near.origin[2] + shift[2]}, voxel};
+  const WorldTransform far{
+      {near.origin[0] + shift[0], near.origin[1] + shift[1], near.origin[2] + shift[2]}, voxel};
   for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample}) {
     const VoxelSet a = voxelizeMesh(scan, near, 8, mode), b = voxelizeMesh(moved, far, 8, mode);
     EXPECT_GT(a.voxelCount(), 1000u);
@@ -237,14 +259,16 @@ TEST(HardCases, SolidCubeOfNVoxelsHasExactlyNCubed) {
     const double o = 3 + offset;
     const TriangleMesh cube = testing::box({o, o, o}, {o + 10, o + 10, o + 10});
     for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Thin})
-      EXPECT_EQ(voxelizeMesh(cube, kUnitGrid, 5, mode, Fill::Solid).voxelCount(), 1000u) << "offset " << offset;
+      EXPECT_EQ(voxelizeMesh(cube, kUnitGrid, 5, mode, Fill::Solid).voxelCount(), 1000u)
+          << "offset " << offset;
   }
 }
 
 TEST(HardCases, SolidFillOfASphereMatchesItsVolume) {
   const TriangleMesh ball = testing::sphere({32.3, 31.7, 32.1}, 20, 60, 90);
   const VoxelSet solid = voxelizeMesh(ball, kUnitGrid, 6, VoxelMode::Conservative, Fill::Solid);
-  const double volume = 4.0 / 3.0 * M_PI * 20 * 20 * 20;  // bumps average out to within a few percent
+  const double volume =
+      4.0 / 3.0 * M_PI * 20 * 20 * 20;  // bumps average out to within a few percent
   EXPECT_NEAR(double(solid.voxelCount()), volume, 0.05 * volume);
   // No holes: every voxel strictly inside a smaller ball is set.
   const auto keys = voxelKeys(solid);
@@ -253,7 +277,8 @@ TEST(HardCases, SolidFillOfASphereMatchesItsVolume) {
       for (int z = 20; z < 44; ++z) {
         const double dx = x + 0.5 - 32.3, dy = y + 0.5 - 31.7, dz = z + 0.5 - 32.1;
         if (dx * dx + dy * dy + dz * dz < 17.0 * 17.0) {
-          ASSERT_TRUE(std::binary_search(keys.begin(), keys.end(), mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})));
+          ASSERT_TRUE(std::binary_search(keys.begin(), keys.end(),
+                                         mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})));
         }
       }
 }
@@ -296,9 +321,11 @@ TEST(HardCases, ThinSurfacesLeaveNoGapsForSixConnectedPaths) {
   quad.triangles = {{0, 1, 2}, {0, 2, 3}};
   const VoxelSet thin = voxelizeMesh(quad, kUnitGrid, 4, VoxelMode::Thin);
   EXPECT_FALSE(reaches6Connected(thin, {0, 0, 0}, {15, 15, 15}));
-  EXPECT_LT(thin.voxelCount(), voxelizeMesh(quad, kUnitGrid, 4, VoxelMode::Conservative).voxelCount());
+  EXPECT_LT(thin.voxelCount(),
+            voxelizeMesh(quad, kUnitGrid, 4, VoxelMode::Conservative).voxelCount());
   // A closed bumpy sphere: the outside never reaches the centre.
-  const VoxelSet shell = voxelizeMesh(testing::sphere({16.2, 15.9, 16.4}, 11, 24, 36), kUnitGrid, 5, VoxelMode::Thin);
+  const VoxelSet shell =
+      voxelizeMesh(testing::sphere({16.2, 15.9, 16.4}, 11, 24, 36), kUnitGrid, 5, VoxelMode::Thin);
   EXPECT_FALSE(reaches6Connected(shell, {0, 0, 0}, {16, 16, 16}));
 }
 
@@ -310,10 +337,14 @@ TEST(HardCases, SampleVoxelsTouchTheirTriangle) {
     const TriangleMesh mesh = oneTriangle(v[0], v[1], v[2]);
     const auto conservative = keysOf(voxelizeMesh(mesh, kUnitGrid, 3, VoxelMode::Conservative));
     for (uint64_t key : keysOf(voxelizeMesh(mesh, kUnitGrid, 3, VoxelMode::Sample)))
-      EXPECT_TRUE(std::binary_search(conservative.begin(), conservative.end(), key)) << "triangle " << i;
+      EXPECT_TRUE(std::binary_search(conservative.begin(), conservative.end(), key))
+          << "triangle " << i;
   }
   // A triangle between voxel centres is missed by sampling: the documented cost of the mode.
-  EXPECT_EQ(voxelizeMesh(oneTriangle({1.1, 1.1, 1.2}, {1.4, 1.1, 1.3}, {1.1, 1.4, 1.4}), kUnitGrid, 3, VoxelMode::Sample).voxelCount(), 0u);
+  EXPECT_EQ(voxelizeMesh(oneTriangle({1.1, 1.1, 1.2}, {1.4, 1.1, 1.3}, {1.1, 1.4, 1.4}), kUnitGrid,
+                         3, VoxelMode::Sample)
+                .voxelCount(),
+            0u);
 }
 
 }  // namespace svodag
@@ -323,19 +354,21 @@ namespace svodag {
 namespace {
 
 // Conservative against the oracle, triangle by triangle; the exact tests it needed.
-uint64_t expectOracleVoxels(const TriangleMesh& mesh, const WorldTransform& grid, int depth, const std::string& what) {
+uint64_t expectOracleVoxels(const TriangleMesh& mesh, const WorldTransform& grid, int depth,
+                            const std::string& what) {
   uint64_t exactTests = 0;
   for (const auto& t : mesh.triangles) {
     Vec3 v[3];
     for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) v[k][a] = (mesh.vertices[t[k]][a] - grid.origin[a]) / grid.voxelSize;
+      for (int a = 0; a < 3; ++a)
+        v[k][a] = (mesh.vertices[t[k]][a] - grid.origin[a]) / grid.voxelSize;
     Voxelizer voxelizer(kUnitGrid, depth, VoxelMode::Conservative);
     voxelizer.addInVoxelUnits(v);
     exactTests += voxelizer.stats().exactTests;
     uint64_t pairs = 0;
     EXPECT_EQ(keysOf(voxelizer.finish()), oracle(v, depth, pairs))
-        << what << ": (" << v[0][0] << "," << v[0][1] << "," << v[0][2] << ") (" << v[1][0] << "," << v[1][1] << "," << v[1][2]
-        << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
+        << what << ": (" << v[0][0] << "," << v[0][1] << "," << v[0][2] << ") (" << v[1][0] << ","
+        << v[1][1] << "," << v[1][2] << ") (" << v[2][0] << "," << v[2][1] << "," << v[2][2] << ")";
   }
   return exactTests;
 }
@@ -349,17 +382,21 @@ TEST(HardCases, FacesOnGridPlanesMatchTheOracleWithoutExactTests) {
   for (int depth : {3, 5}) {
     const double n = double(int64_t{1} << depth);
     for (double offset : {0.0, 1.0, 0.5, 0.25, 1.0 / 3}) {
-      const std::string at = "depth " + std::to_string(depth) + ", offset " + std::to_string(offset);
+      const std::string at =
+          "depth " + std::to_string(depth) + ", offset " + std::to_string(offset);
       const TriangleMesh shapes[] = {
-          testing::box({offset, offset, offset}, {n - 1 + offset / 2, n / 2 + offset, n - 2}),  // a box
-          testing::box({offset, 1, 0}, {offset + 1, n - 1, n / 2}),                           // a wall one voxel thick
-          testing::box({2 + offset, 1, 1}, {2 + offset, n - 1 + offset, n - 3}),              // a wall of no thickness
-          testing::box({0, 0, 0}, {n, n, n}),                                                 // the grid's own faces
+          testing::box({offset, offset, offset},
+                       {n - 1 + offset / 2, n / 2 + offset, n - 2}),  // a box
+          testing::box({offset, 1, 0}, {offset + 1, n - 1, n / 2}),   // a wall one voxel thick
+          testing::box({2 + offset, 1, 1},
+                       {2 + offset, n - 1 + offset, n - 3}),  // a wall of no thickness
+          testing::box({0, 0, 0}, {n, n, n}),                 // the grid's own faces
       };
       for (const TriangleMesh& shape : shapes) {
         EXPECT_EQ(expectOracleVoxels(shape, kUnitGrid, depth, at), 0u) << at;
       }
-      // A box turned in its own plane: its faces stay on grid planes, its edges leave the grid lines.
+      // A box turned in its own plane: its faces stay on grid planes, its edges leave the grid
+      // lines.
       TriangleMesh slab = testing::box({1, 1, 2 + offset}, {n - 2, n - 3, 3});
       for (auto& v : slab.vertices) v = {v[0] + 0.3 * (v[1] - 1), v[1] - 0.2 * (v[0] - 1), v[2]};
       expectOracleVoxels(slab, kUnitGrid, depth, at + ", turned in its plane");
@@ -370,8 +407,16 @@ TEST(HardCases, FacesOnGridPlanesMatchTheOracleWithoutExactTests) {
 TEST(HardCases, ZeroAreaTrianglesOnGridLinesAndPlanesMatchTheOracle) {
   // Segments along voxel edges, on voxel faces and across them (repeated
   // vertices, as a fan of a polygon with repeated corners makes them).
-  const TriangleMesh segments{{{2, 3, 1}, {2, 3, 6.5}, {2, 1.5, 1}, {7.5, 3, 1}, {4.25, 0, 4}, {4.25, 8, 4}, {1, 1, 5}, {6, 4.5, 5}},
-                              {{0, 1, 0}, {0, 0, 1}, {2, 3, 2}, {4, 5, 4}, {6, 7, 7}, {0, 3, 3}, {1, 2, 2}, {3, 3, 3}}};
+  const TriangleMesh segments{
+      {{2, 3, 1},
+       {2, 3, 6.5},
+       {2, 1.5, 1},
+       {7.5, 3, 1},
+       {4.25, 0, 4},
+       {4.25, 8, 4},
+       {1, 1, 5},
+       {6, 4.5, 5}},
+      {{0, 1, 0}, {0, 0, 1}, {2, 3, 2}, {4, 5, 4}, {6, 7, 7}, {0, 3, 3}, {1, 2, 2}, {3, 3, 3}}};
   EXPECT_EQ(expectOracleVoxels(segments, kUnitGrid, 3, "segments"), 0u);
   // Off the grid planes they still go to the oracle (and match it).
   const TriangleMesh off{{{1.1, 2.3, 0.7}, {6.2, 5.9, 3.3}}, {{0, 1, 1}}};
@@ -389,7 +434,8 @@ TEST(HardCases, ASliverAlongTheGridDiagonalHasCandidatesNearItsVoxels) {
     voxelizer.addInVoxelUnits(v);
     const VoxelSet set = voxelizer.finish();
     const VoxelizeStats stats = voxelizer.stats();
-    EXPECT_EQ(set.voxelCount(), uint64_t(7 * n - 6)) << depth;  // the diagonal's cells and the six more at each corner
+    EXPECT_EQ(set.voxelCount(), uint64_t(7 * n - 6))
+        << depth;  // the diagonal's cells and the six more at each corner
     EXPECT_LE(stats.candidatePairs, 4 * set.voxelCount()) << depth;
     if (depth == 5) {
       uint64_t pairs = 0;
@@ -441,7 +487,10 @@ std::vector<std::array<Vec3, 3>> slivers(int depth, int count) {
 // A closed thin tetrahedron on the diagonal sliver, for solid fill.
 TriangleMesh sliverTetrahedron(int depth) {
   const double n = double(int64_t{1} << depth);
-  return {{{0, 0, 0}, {n, n, n}, {n / 2, n / 2, n / 2 + 1e-11 * n}, {n / 2 + 2.5, n / 2 - 1.5, n / 2 + 0.7}},
+  return {{{0, 0, 0},
+           {n, n, n},
+           {n / 2, n / 2, n / 2 + 1e-11 * n},
+           {n / 2 + 2.5, n / 2 - 1.5, n / 2 + 0.7}},
           {{0, 1, 2}, {0, 3, 1}, {1, 3, 2}, {2, 3, 0}}};
 }
 
@@ -517,7 +566,8 @@ TEST(HardCases, EveryModesCandidatesFollowTheSliversVoxels) {
         Voxelizer voxelizer(kUnitGrid, depth, mc.mode, mc.fill);
         voxelizer.addInVoxelUnits(v);
         voxelizer.finish();
-        ASSERT_LE(voxelizer.stats().candidatePairs, 4 * voxels) << mc.name << " at depth " << depth << ", off along " << off;
+        ASSERT_LE(voxelizer.stats().candidatePairs, 4 * voxels)
+            << mc.name << " at depth " << depth << ", off along " << off;
       }
     }
   }
@@ -558,7 +608,8 @@ TEST(HardCases, SliversInTilesCostWhatTheyTouchThere) {
         for (int y = 0; y < kTiles; ++y)
           for (int z = 0; z < kTiles; ++z) {
             Voxelizer tile(kUnitGrid, kDepth, mc.mode, mc.fill);
-            tile.setWindow({x * kTile, y * kTile, z * kTile}, {x * kTile + kTile - 1, y * kTile + kTile - 1, z * kTile + kTile - 1});
+            tile.setWindow({x * kTile, y * kTile, z * kTile},
+                           {x * kTile + kTile - 1, y * kTile + kTile - 1, z * kTile + kTile - 1});
             tile.addInVoxelUnits(v.data());
             for (uint64_t key : keysOf(tile.finish())) tiled.push_back(key);
             candidates += tile.stats().candidatePairs;
@@ -569,7 +620,8 @@ TEST(HardCases, SliversInTilesCostWhatTheyTouchThere) {
       // Solid fill tests each ray once in every tile along it: parity needs every crossing.
       const uint64_t along = mc.fill == Fill::Solid ? kTiles : 1;
       ASSERT_LE(candidates, along * (6 * voxels + 64)) << mc.name;
-      // Rows: about one per voxel column of the sliver in each tile it reaches, not one per row of every tile.
+      // Rows: about one per voxel column of the sliver in each tile it reaches, not one per row of
+      // every tile.
       ASSERT_LE(rows, along * (6 * voxels + 64)) << mc.name;
     }
   }

@@ -19,7 +19,8 @@ VoxelSet bruteForce(const TriangleMesh& mesh, int depth) {
     for (int64_t x = 0; x < n; ++x)
       for (int64_t y = 0; y < n; ++y)
         for (int64_t z = 0; z < n; ++z)
-          if (triangleTouchesVoxel(mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]], {x, y, z}))
+          if (triangleTouchesVoxel(mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]],
+                                   {x, y, z}))
             keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
   return voxelSetFromKeys(depth, keys);
 }
@@ -56,7 +57,8 @@ TEST(Voxelize, AxisAlignedFaceOnAGridPlaneTouchesBothSides) {
     const VoxelCoord c = mortonDecode(key);
     EXPECT_TRUE(c.z == 3 || c.z == 4);
   }
-  // The closed triangle x, y >= 1, x + y <= 4 touches 4 + 4 + 3 + 2 columns (px = 0..3), in 2 layers.
+  // The closed triangle x, y >= 1, x + y <= 4 touches 4 + 4 + 3 + 2 columns (px = 0..3), in 2
+  // layers.
   EXPECT_EQ(set.voxelCount(), 2u * 13u);
 }
 
@@ -66,7 +68,8 @@ TEST(Voxelize, DegenerateTrianglesStillTouchTheirVoxels) {
   const TriangleMesh segment = oneTriangle({0.5, 0.5, 0.5}, {6.5, 6.5, 6.5}, {3.5, 3.5, 3.5});
   const VoxelSet set = voxelizeMesh(segment, kUnitGrid, 3);
   EXPECT_EQ(set, bruteForce(segment, 3));
-  // The 7 diagonal cells, and at each of the corners (k, k, k), k = 1..6, the 6 other cells meeting there.
+  // The 7 diagonal cells, and at each of the corners (k, k, k), k = 1..6, the 6 other cells meeting
+  // there.
   EXPECT_EQ(set.voxelCount(), 7u + 6u * 6u);
 }
 
@@ -99,20 +102,27 @@ TEST(Voxelize, ScalesThatLosePrecisionAreRefusedAndNormalScalesGiveTheSameVoxels
     return m;
   };
   const int depth = 6;
-  auto voxels = [&](const TriangleMesh& m) { return voxelizeMesh(m, fitGrid(meshBounds(m, "tetrahedron"), depth, "tetrahedron"), depth); };
+  auto voxels = [&](const TriangleMesh& m) {
+    return voxelizeMesh(m, fitGrid(meshBounds(m, "tetrahedron"), depth, "tetrahedron"), depth);
+  };
   const VoxelSet reference = voxels(unit);
   EXPECT_GT(reference.voxelCount(), 1000u);
-  // Powers of two scale exactly: the same mesh, so the same voxels, from near the smallest normal voxel to near the largest.
-  for (int exponent : {-1000, -600, -20, 20, 600, 1000}) EXPECT_EQ(voxels(scaled(std::ldexp(1.0, exponent))), reference) << exponent;
-  // 5e-308 makes the voxel size subnormal: the grid would be rounded (once 11 912 voxels where 13 682 were right).
+  // Powers of two scale exactly: the same mesh, so the same voxels, from near the smallest normal
+  // voxel to near the largest.
+  for (int exponent : {-1000, -600, -20, 20, 600, 1000})
+    EXPECT_EQ(voxels(scaled(std::ldexp(1.0, exponent))), reference) << exponent;
+  // 5e-308 makes the voxel size subnormal: the grid would be rounded (once 11 912 voxels where 13
+  // 682 were right).
   for (double scale : {5e-308, std::ldexp(1.0, -1020), 1e-310}) {
     try {
       voxels(scaled(scale));
       ADD_FAILURE() << "scale " << scale << " was not refused";
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), ErrorKind::Input);
-      EXPECT_NE(std::string(e.what()).find("tetrahedron: the voxel size"), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("smallest normal double"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("tetrahedron: the voxel size"), std::string::npos)
+          << e.what();
+      EXPECT_NE(std::string(e.what()).find("smallest normal double"), std::string::npos)
+          << e.what();
     }
   }
   // Voxels finer than the doubles at the coordinates: refused too.
@@ -123,7 +133,12 @@ TEST(Voxelize, ScalesThatLosePrecisionAreRefusedAndNormalScalesGiveTheSameVoxels
 
 TEST(Voxelize, PairsDecidedExactlyAreNeverMoreThanTheCandidates) {
   // Zero-area triangles go to the oracle directly; their pairs are candidates too.
-  const TriangleMesh mesh{{{0.3, 0.4, 0.7}, {6.6, 7.1, 5.2}, {1.5, 6.5, 2.5}, {2.5, 1.5, 6.25}, {4.5, 4.5, 4.5}, {1.2, 2.2, 3.3}},
+  const TriangleMesh mesh{{{0.3, 0.4, 0.7},
+                           {6.6, 7.1, 5.2},
+                           {1.5, 6.5, 2.5},
+                           {2.5, 1.5, 6.25},
+                           {4.5, 4.5, 4.5},
+                           {1.2, 2.2, 3.3}},
                           {{0, 1, 1}, {2, 3, 2}, {4, 4, 4}, {0, 1, 5}, {5, 5, 5}}};
   for (VoxelMode mode : {VoxelMode::Conservative, VoxelMode::Exact}) {
     VoxelizeStats stats;

@@ -40,7 +40,8 @@ std::string WorkDir::created(std::string root) {
   for (const std::string& folder : WorkLayout(root).folders()) {
     std::error_code error;
     fs::create_directories(folder, error);
-    if (error) throw Error(ErrorKind::Io, folder + ": cannot create the work directory: " + error.message());
+    if (error)
+      throw Error(ErrorKind::Io, folder + ": cannot create the work directory: " + error.message());
   }
   return root;
 }
@@ -48,8 +49,9 @@ std::string WorkDir::created(std::string root) {
 WorkDir::WorkDir(std::string root, Lock mode)
     : WorkLayout(created(std::move(root))),
       lock_(lock(), mode == Lock::Shared ? FileLock::Mode::Shared : FileLock::Mode::Exclusive,
-            this->root() + (mode == Lock::Shared ? ": a build, plan or merge is using this work directory"
-                                                 : ": another build is using this work directory")) {}
+            this->root() + (mode == Lock::Shared
+                                ? ": a build, plan or merge is using this work directory"
+                                : ": another build is using this work directory")) {}
 
 std::string WorkLayout::shardJournal(int shard, int shards) const {
   return root_ + "/journal.shard-" + std::to_string(shard) + "-of-" + std::to_string(shards);
@@ -60,7 +62,9 @@ std::vector<std::string> WorkLayout::shardJournals() const {
   std::error_code error;
   for (const auto& entry : fs::directory_iterator(root_, error)) {
     const std::string name = entry.path().filename().string();
-    if (name.rfind("journal.shard-", 0) != 0 || name.find(".tmp-") != std::string::npos || name.ends_with(".lock")) continue;
+    if (name.rfind("journal.shard-", 0) != 0 || name.find(".tmp-") != std::string::npos ||
+        name.ends_with(".lock"))
+      continue;
     // journal.shard-I-of-N, and nothing else that starts so
     const std::string rest = name.substr(14);
     const size_t of = rest.find("-of-");
@@ -73,7 +77,9 @@ std::vector<std::string> WorkLayout::shardJournals() const {
   return out;
 }
 
-std::string WorkLayout::tile(uint64_t index) const { return tilesFolder() + "/" + hex64(index) + ".svdag"; }
+std::string WorkLayout::tile(uint64_t index) const {
+  return tilesFolder() + "/" + hex64(index) + ".svdag";
+}
 
 std::string WorkLayout::level(int globalLevel) const {
   char name[32];
@@ -88,10 +94,13 @@ std::string WorkDir::foreignEntry() const {
     // At the top only what the clean-up removes by its name matters: the
     // journals, and the folders checked below. Other entries stay untouched
     // (deploy/slurm/submit.sh keeps its scripts and logs in slurm/).
-    if (folder.empty()) return !name.starts_with("journal") || name == "journal" || name.starts_with("journal.shard-");
+    if (folder.empty())
+      return !name.starts_with("journal") || name == "journal" ||
+             name.starts_with("journal.shard-");
     if (folder == "bins") return name.starts_with("triangles.bin");
     if (folder == "tiles")
-      return name.size() == 16 + 6 && name.ends_with(".svdag") && name.find_first_not_of("0123456789abcdef") == 16;
+      return name.size() == 16 + 6 && name.ends_with(".svdag") &&
+             name.find_first_not_of("0123456789abcdef") == 16;
     return name.starts_with("level-") || name.ends_with(".scratch");  // levels
   };
   for (const std::string folder : {"", "bins", "tiles", "levels"}) {
@@ -135,13 +144,16 @@ std::string exactDouble(double value) {
 double parseExactDouble(const std::string& text, const std::string& what) {
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0') throw Error(ErrorKind::Format, what + ": expected a number, found '" + text + "'");
+  if (text.empty() || *end != '\0')
+    throw Error(ErrorKind::Format, what + ": expected a number, found '" + text + "'");
   return v;
 }
 
 namespace {
 
-std::string lineChecksum(const std::string& text) { return hex64(XXH3_64bits(text.data(), text.size())); }
+std::string lineChecksum(const std::string& text) {
+  return hex64(XXH3_64bits(text.data(), text.size()));
+}
 
 }  // namespace
 
@@ -154,7 +166,8 @@ Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
     if (end == std::string::npos) break;  // torn last line
     const std::string line = content.substr(begin, end - begin);
     const size_t space = line.rfind(' ');
-    if (space == std::string::npos || lineChecksum(line.substr(0, space)) != line.substr(space + 1)) {
+    if (space == std::string::npos ||
+        lineChecksum(line.substr(0, space)) != line.substr(space + 1)) {
       // A damaged whole line (a flipped byte, a block lost in a power cut)
       // is skipped alone: each line checks itself, and the finished tiles
       // the lines after it name are kept.
@@ -171,7 +184,8 @@ Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
     // Cut the torn tail so that appends follow the last good line.
     std::error_code error;
     fs::resize_file(path_, good, error);
-    if (error && fs::exists(path_)) throw Error(ErrorKind::Io, path_ + ": cannot repair the journal: " + error.message());
+    if (error && fs::exists(path_))
+      throw Error(ErrorKind::Io, path_ + ": cannot repair the journal: " + error.message());
   }
 }
 
@@ -188,9 +202,11 @@ void Journal::append(const std::vector<std::string>& fields) {
   const int err = errno;
   // A short write (a full disk) must not leave a fragment that would end
   // the journal before the lines appended after it.
-  if (n != ssize_t(line.size()) && before >= 0 && ::ftruncate(fd, before) != 0) {}
+  if (n != ssize_t(line.size()) && before >= 0 && ::ftruncate(fd, before) != 0) {
+  }
   ::close(fd);
-  if (n != ssize_t(line.size())) throwIoError(path_, "cannot append to the journal", n < 0 ? err : ENOSPC);
+  if (n != ssize_t(line.size()))
+    throwIoError(path_, "cannot append to the journal", n < 0 ? err : ENOSPC);
   entries_.push_back(fields);
 }
 
@@ -204,22 +220,29 @@ void Journal::clear() {
 
 namespace {
 
-void diff(const nlohmann::json& before, const nlohmann::json& now, const std::string& where, std::string& out) {
+void diff(const nlohmann::json& before, const nlohmann::json& now, const std::string& where,
+          std::string& out) {
   if (before.is_object() && now.is_object()) {
     for (auto it = before.begin(); it != before.end(); ++it) {
       const std::string key = where.empty() ? it.key() : where + "." + it.key();
-      if (!now.contains(it.key())) out += key + ": " + jsonText(it.value()) + " before, absent now\n";
-      else diff(it.value(), now[it.key()], key, out);
+      if (!now.contains(it.key()))
+        out += key + ": " + jsonText(it.value()) + " before, absent now\n";
+      else
+        diff(it.value(), now[it.key()], key, out);
     }
     for (auto it = now.begin(); it != now.end(); ++it)
-      if (!before.contains(it.key())) out += (where.empty() ? it.key() : where + "." + it.key()) + ": absent before, " + jsonText(it.value()) + " now\n";
+      if (!before.contains(it.key()))
+        out += (where.empty() ? it.key() : where + "." + it.key()) + ": absent before, " +
+               jsonText(it.value()) + " now\n";
     return;
   }
   if (before.is_array() && now.is_array() && before.size() == now.size()) {
-    for (size_t i = 0; i < before.size(); ++i) diff(before[i], now[i], where + "[" + std::to_string(i) + "]", out);
+    for (size_t i = 0; i < before.size(); ++i)
+      diff(before[i], now[i], where + "[" + std::to_string(i) + "]", out);
     return;
   }
-  if (before != now) out += where + ": " + jsonText(before) + " before, " + jsonText(now) + " now\n";
+  if (before != now)
+    out += where + ": " + jsonText(before) + " before, " + jsonText(now) + " now\n";
 }
 
 }  // namespace

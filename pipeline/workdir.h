@@ -40,16 +40,22 @@ class WorkLayout {
   std::string lock() const { return root_ + "/lock"; }
   // The journal of one tile shard: shards append to their own files.
   std::string shardJournal(int shard, int shards) const;
-  std::string shardLock(int shard, int shards) const { return shardJournal(shard, shards) + ".lock"; }
+  std::string shardLock(int shard, int shards) const {
+    return shardJournal(shard, shards) + ".lock";
+  }
   std::vector<std::string> shardJournals() const;  // every shard journal there is
   std::string binsFolder() const { return root_ + "/bins"; }
   std::string tilesFolder() const { return root_ + "/tiles"; }
   std::string levelsFolder() const { return root_ + "/levels"; }
-  std::vector<std::string> folders() const { return {root_, binsFolder(), tilesFolder(), levelsFolder()}; }  // the root first
+  std::vector<std::string> folders() const {
+    return {root_, binsFolder(), tilesFolder(), levelsFolder()};
+  }  // the root first
   std::string bins() const { return binsFolder() + "/triangles.bin"; }
   std::string tile(uint64_t index) const;
   std::string level(int globalLevel) const;
-  std::string scratch(const std::string& name) const { return levelsFolder() + "/" + name + ".scratch"; }
+  std::string scratch(const std::string& name) const {
+    return levelsFolder() + "/" + name + ".scratch";
+  }
 
  private:
   std::string root_;

@@ -17,11 +17,16 @@ namespace svodag {
 void writeImage(const Image& image, const std::string& path) {
   const std::filesystem::path target(path);
   std::string extension = target.extension().string();
-  std::transform(extension.begin(), extension.end(), extension.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  std::transform(extension.begin(), extension.end(), extension.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
   const std::string temporary =
-      (target.parent_path() / ("." + target.stem().string() + temporarySuffix() + target.extension().string())).string();
+      (target.parent_path() /
+       ("." + target.stem().string() + temporarySuffix() + target.extension().string()))
+          .string();
   auto out = OIIO::ImageOutput::create(path);
-  if (!out) throw Error(ErrorKind::Usage, path + ": cannot write images of this kind (" + OIIO::geterror() + ")");
+  if (!out)
+    throw Error(ErrorKind::Usage,
+                path + ": cannot write images of this kind (" + OIIO::geterror() + ")");
   const size_t pixels = size_t(image.width) * size_t(image.height);
   bool ok;
   if (extension == ".exr") {
@@ -33,7 +38,8 @@ void writeImage(const Image& image, const std::string& path) {
     for (size_t p = 0; p < pixels; ++p) {
       float* c = &channels[p * 8];
       // OpenEXR's colour is premultiplied by alpha: 0 where nothing was hit.
-      for (size_t k = 0; k < 3; ++k) c[k] = image.rgb[p * 3 + k] * image.alpha[p], c[5 + k] = image.normal[p * 3 + k];
+      for (size_t k = 0; k < 3; ++k)
+        c[k] = image.rgb[p * 3 + k] * image.alpha[p], c[5 + k] = image.normal[p * 3 + k];
       c[3] = image.alpha[p];
       c[4] = image.depth[p];
     }
@@ -41,7 +47,8 @@ void writeImage(const Image& image, const std::string& path) {
   } else {
     const OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
     std::vector<uint8_t> rgb(pixels * 3);
-    for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = uint8_t(std::lround(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255));
+    for (size_t i = 0; i < rgb.size(); ++i)
+      rgb[i] = uint8_t(std::lround(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255));
     ok = out->open(temporary, spec) && out->write_image(OIIO::TypeDesc::UINT8, rgb.data());
   }
   if (!ok || !out->close()) {

@@ -34,7 +34,8 @@ Dag dagOf(int depth, const std::vector<Solid>& solids) {
   for (const Solid& s : solids)
     for (int64_t x = s.lo[0]; x < s.hi[0]; ++x)
       for (int64_t y = s.lo[1]; y < s.hi[1]; ++y)
-        for (int64_t z = s.lo[2]; z < s.hi[2]; ++z) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+        for (int64_t z = s.lo[2]; z < s.hi[2]; ++z)
+          keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
   std::sort(keys.begin(), keys.end());
   keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
   return reduceToDag(buildSvo(voxelSetFromKeys(depth, keys)));
@@ -42,7 +43,8 @@ Dag dagOf(int depth, const std::vector<Solid>& solids) {
 
 // Where the ray o + t d (t >= 0) is inside the box [lo, hi] grown by
 // `grow` on every side: [t0, t1], or nothing.
-std::optional<std::pair<double, double>> slabs(const Vec3& o, const Vec3& d, const std::array<int64_t, 3>& lo,
+std::optional<std::pair<double, double>> slabs(const Vec3& o, const Vec3& d,
+                                               const std::array<int64_t, 3>& lo,
                                                const std::array<int64_t, 3>& hi, double grow) {
   double t0 = 0, t1 = INFINITY;
   for (size_t a = 0; a < 3; ++a) {
@@ -64,7 +66,8 @@ std::optional<std::pair<double, double>> slabs(const Vec3& o, const Vec3& d, con
 void addScatteredVoxels(std::vector<Solid>& solids, uint64_t seed, int count) {
   for (int i = 0; i < count; ++i) {
     std::array<int64_t, 3> v;
-    for (auto& c : v) seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
+    for (auto& c : v)
+      seed = seed * 6364136223846793005ull + 1442695040888963407ull, c = int64_t(seed >> 57);
     solids.push_back({v, {v[0] + 1, v[1] + 1, v[2] + 1}});
   }
 }
@@ -77,7 +80,9 @@ Scene lookAt(const Vec3& position, const Vec3& target, const Vec3& up, int size)
   return scene;
 }
 
-size_t pixelOf(const Image& image, int x, int y) { return size_t(y) * size_t(image.width) + size_t(x); }
+size_t pixelOf(const Image& image, int x, int y) {
+  return size_t(y) * size_t(image.width) + size_t(x);
+}
 
 }  // namespace
 
@@ -90,11 +95,11 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
   // Odd image sizes: the middle row and column are rays with exactly zero
   // components, parallel to the cube's faces.
   const std::vector<Scene> views = {
-      lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 65),     // straight down -z
-      lookAt({32, 200, 32}, {32, 32, 32}, {0, 0, 1}, 65),     // straight down -y
-      lookAt({152, 32, 152}, {32, 32, 32}, {0, 1, 0}, 65),    // 45 degrees in xz
-      lookAt({132, 132, 132}, {32, 32, 32}, {0, 1, 0}, 67),   // along the diagonal
-      lookAt({-40, 10, 60}, {32, 32, 32}, {0, 1, 0}, 63),     // from below and behind
+      lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 65),    // straight down -z
+      lookAt({32, 200, 32}, {32, 32, 32}, {0, 0, 1}, 65),    // straight down -y
+      lookAt({152, 32, 152}, {32, 32, 32}, {0, 1, 0}, 65),   // 45 degrees in xz
+      lookAt({132, 132, 132}, {32, 32, 32}, {0, 1, 0}, 67),  // along the diagonal
+      lookAt({-40, 10, 60}, {32, 32, 32}, {0, 1, 0}, 63),    // from below and behind
   };
   for (size_t v = 0; v < views.size(); ++v) {
     const Scene& scene = views[v];
@@ -111,7 +116,8 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
           ++mustHit;
           ASSERT_EQ(image.alpha[p], 1) << "view " << v << " pixel " << x << "," << y;
           const auto exact = slabs(camera.eye, d, cube.lo, cube.hi, 0);
-          EXPECT_NEAR(image.depth[p], exact->first, 1e-3) << "view " << v << " pixel " << x << "," << y;
+          EXPECT_NEAR(image.depth[p], exact->first, 1e-3)
+              << "view " << v << " pixel " << x << "," << y;
           EXPECT_FALSE(std::isnan(image.rgb[p * 3]));
         } else if (!slabs(camera.eye, d, cube.lo, cube.hi, 1e-7)) {
           ++mustMiss;
@@ -129,15 +135,18 @@ TEST(Render, EveryPixelThatMustHitTheCubeDoesFromAxisAndDiagonalViews) {
 TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
   // Boxes of every size down to single voxels and one-voxel rods, some
   // touching only at edges and corners, and scattered voxels.
-  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
-                               {{70, 70, 70}, {71, 71, 71}}, {{71, 71, 71}, {72, 72, 72}}, {{90, 20, 100}, {120, 50, 101}}};
+  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}},
+                               {{60, 5, 60}, {61, 100, 61}}, {{70, 70, 70}, {71, 71, 71}},
+                               {{71, 71, 71}, {72, 72, 72}}, {{90, 20, 100}, {120, 50, 101}}};
   addScatteredVoxels(solids, 7, 300);
   const Dag dag = dagOf(7, solids);
   const auto tracer = makeDagTracer(dag.view());
   const auto copied = makeDagTracer(dag.view(), DagLayout::Tracing);
   const WorldTransform identity;
-  std::vector<Scene> views = {lookAt({64, 64, 400}, {64, 64, 64}, {0, 1, 0}, 101), lookAt({300, 250, 310}, {60, 50, 70}, {0, 1, 0}, 120),
-                              lookAt({-90, 20, 40}, {64, 64, 64}, {0, 0, 1}, 97), lookAt({64.5, 64.5, 64.5}, {0, 0, 0}, {0, 1, 0}, 64)};
+  std::vector<Scene> views = {lookAt({64, 64, 400}, {64, 64, 64}, {0, 1, 0}, 101),
+                              lookAt({300, 250, 310}, {60, 50, 70}, {0, 1, 0}, 120),
+                              lookAt({-90, 20, 40}, {64, 64, 64}, {0, 0, 1}, 97),
+                              lookAt({64.5, 64.5, 64.5}, {0, 0, 0}, {0, 1, 0}, 64)};
   Scene fit;
   fit.width = 130, fit.height = 90;
   views.push_back(fit);
@@ -147,7 +156,8 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
       with.lodPixels = without.lodPixels = lod;
       without.beams = false;
       RenderStats beamed, plain;
-      const Image a = render(*tracer, identity, with, &beamed), b = render(*tracer, identity, without, &plain);
+      const Image a = render(*tracer, identity, with, &beamed),
+                  b = render(*tracer, identity, without, &plain);
       const std::string what = "view " + std::to_string(v) + " lod " + std::to_string(lod);
       EXPECT_EQ(a.rgb, b.rgb) << what;
       EXPECT_EQ(a.depth, b.depth) << what;
@@ -184,21 +194,25 @@ TEST(Render, BeamsAndTheTracingLayoutChangeNoPixelFromAnyViewWithOrWithoutLod) {
 // only with the arithmetic, the compiler's or the C library's.
 namespace {
 uint64_t fnv1a(uint64_t h, const void* data, size_t bytes) {
-  for (size_t i = 0; i < bytes; ++i) h = (h ^ static_cast<const unsigned char*>(data)[i]) * 0x100000001b3ull;
+  for (size_t i = 0; i < bytes; ++i)
+    h = (h ^ static_cast<const unsigned char*>(data)[i]) * 0x100000001b3ull;
   return h;
 }
 uint64_t pictureHash(const Image& image, const RenderStats& stats) {
   uint64_t h = 0xcbf29ce484222325ull;
   for (const std::vector<float>* channel : {&image.rgb, &image.depth, &image.normal, &image.alpha})
     h = fnv1a(h, channel->data(), channel->size() * sizeof(float));
-  for (uint64_t count : {stats.primaryRays, stats.shadowRays, stats.aoRays, stats.hits, stats.steps, stats.beams, stats.emptyBeams})
+  for (uint64_t count : {stats.primaryRays, stats.shadowRays, stats.aoRays, stats.hits, stats.steps,
+                         stats.beams, stats.emptyBeams})
     h = fnv1a(h, &count, sizeof(count));
   return h;
 }
 }  // namespace
 
 TEST(Render, PicturesAndStepCountsKeepTheirBits) {
-  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{40, 30, 20}, {41, 31, 90}}, {{60, 5, 60}, {61, 100, 61}},
+  std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}},
+                               {{40, 30, 20}, {41, 31, 90}},
+                               {{60, 5, 60}, {61, 100, 61}},
                                {{90, 20, 100}, {120, 50, 101}}};
   addScatteredVoxels(solids, 11, 200);
   const Dag dag = dagOf(7, solids);
@@ -219,14 +233,16 @@ TEST(Render, PicturesAndStepCountsKeepTheirBits) {
   depth.effects = {};
   depth.effects.shading = Shading::Depth;
   depth.beams = false;
-  const std::vector<std::pair<const char*, Scene>> scenes = {{"fit", fit}, {"placed", placed}, {"depth", depth}};
+  const std::vector<std::pair<const char*, Scene>> scenes = {
+      {"fit", fit}, {"placed", placed}, {"depth", depth}};
   std::string hashes;
   for (const auto& [name, scene] : scenes)
     for (const Tracer* tracer : {inPlace.get(), copied.get()}) {
       RenderStats stats;
       const Image image = render(*tracer, transform, scene, &stats);
       char line[64];
-      std::snprintf(line, sizeof line, "%s %s %016llx\n", name, tracer == inPlace.get() ? "in-place" : "tracing",
+      std::snprintf(line, sizeof line, "%s %s %016llx\n", name,
+                    tracer == inPlace.get() ? "in-place" : "tracing",
                     static_cast<unsigned long long>(pictureHash(image, stats)));
       hashes += line;
     }
@@ -248,17 +264,20 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     const Tracer& inner;
     explicit OneAtATime(const Tracer& t) : inner(t) {}
     int depth() const override { return inner.depth(); }
-    RayHit trace(const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax, double cone, double tMin) const override {
+    RayHit trace(const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
+                 double cone, double tMin) const override {
       return inner.trace(o, d, tMax, cone, tMin);
     }
-    double beamStart(const std::array<double, 3>& o, const std::array<std::array<double, 3>, 4>& c, int64_t cell) const override {
+    double beamStart(const std::array<double, 3>& o, const std::array<std::array<double, 3>, 4>& c,
+                     int64_t cell) const override {
       return inner.beamStart(o, c, cell);
     }
     uint64_t bytes() const override { return inner.bytes(); }
     const VoxelBox& bounds() const override { return inner.bounds(); }
     const VoxelBox& occupied() const override { return inner.occupied(); }
   };
-  std::vector<Solid> solids = {{{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
+  std::vector<Solid> solids = {
+      {{0, 0, 0}, {128, 3, 128}}, {{30, 3, 30}, {60, 40, 50}}, {{80, 3, 70}, {84, 90, 74}}};
   addScatteredVoxels(solids, 11, 200);
   const Dag dag = dagOf(7, solids);
   const WorldTransform identity;
@@ -270,14 +289,16 @@ TEST(Render, BatchedShadowAndAoRaysGiveThePicturesOfRaysTracedOneAtATime) {
     const auto tracer = makeDagTracer(dag.view(), layout);
     const OneAtATime alone(*tracer);
     RenderStats batched, single;
-    const Image a = render(*tracer, identity, scene, &batched), b = render(alone, identity, scene, &single);
+    const Image a = render(*tracer, identity, scene, &batched),
+                b = render(alone, identity, scene, &single);
     EXPECT_EQ(a.rgb, b.rgb);
     EXPECT_EQ(a.depth, b.depth);
     EXPECT_EQ(batched.shadowRays, single.shadowRays);
     EXPECT_EQ(batched.aoRays, single.aoRays);
     EXPECT_GT(batched.shadowRays, 1000u);
     EXPECT_LT(batched.steps, single.steps);  // the batches start in the node their rays share
-    const size_t dark = size_t(std::count_if(a.rgb.begin(), a.rgb.end(), [](float c) { return c < 0.3f; }));
+    const size_t dark =
+        size_t(std::count_if(a.rgb.begin(), a.rgb.end(), [](float c) { return c < 0.3f; }));
     EXPECT_GT(dark, 1000u);  // shadows and occlusion are in the picture
   }
 }
@@ -303,9 +324,12 @@ TEST(Render, ABeamsDirectionsAreEachPixelsToTheBit) {
           for (int y = y0; y < y1; ++y)
             for (int x = x0; x < x1; ++x, ++i) {
               const Vec3 one = camera.direction(x, y);
-              for (size_t a = 0; a < 3; ++a) ASSERT_EQ(std::bit_cast<uint64_t>(beam[i][a]), std::bit_cast<uint64_t>(one[a])) << fov << " " << x << " " << y;
+              for (size_t a = 0; a < 3; ++a)
+                ASSERT_EQ(std::bit_cast<uint64_t>(beam[i][a]), std::bit_cast<uint64_t>(one[a]))
+                    << fov << " " << x << " " << y;
             }
-          for (; i < beam.size(); ++i) EXPECT_TRUE(std::isnan(beam[i][0])) << "written past the beam";
+          for (; i < beam.size(); ++i)
+            EXPECT_TRUE(std::isnan(beam[i][0])) << "written past the beam";
         }
     }
 }
@@ -333,11 +357,14 @@ TEST(Render, ASinkThatThrowsStopsThePrimaryRaysOnEveryThread) {
   const Scene scene = lookAt({32, 32, 200}, {32, 32, 32}, {0, 1, 0}, 64);
   const CameraRays camera = cameraRays(scene, WorldTransform{}, framingBox(*tracer));
   struct Throwing final : PixelSink {
-    void beam(int, int x0, int y0, int x1, int y1, std::span<const Vec3>, std::span<const RayHit>) override {
-      if (x0 <= 40 && 40 < x1 && y0 <= 40 && 40 < y1) throw Error(ErrorKind::Internal, "sink failed");
+    void beam(int, int x0, int y0, int x1, int y1, std::span<const Vec3>,
+              std::span<const RayHit>) override {
+      if (x0 <= 40 && 40 < x1 && y0 <= 40 && 40 < y1)
+        throw Error(ErrorKind::Internal, "sink failed");
     }
   } sink;
-  for (int threads : {1, 2, 4}) EXPECT_THROW(tracePrimaryRays(*tracer, camera, {0, true, threads}, sink), Error) << threads;
+  for (int threads : {1, 2, 4})
+    EXPECT_THROW(tracePrimaryRays(*tracer, camera, {0, true, threads}, sink), Error) << threads;
 }
 
 TEST(Render, ShadowsFallWhereTheSunIsBlockedAndOnlyWhenAskedFor) {
@@ -409,7 +436,8 @@ TEST(Render, AmbientOcclusionDarkensCornersOnlyAndIsTheSameOnAnyThreadCount) {
       if (image.alpha[p] == 0 || image.normal[p * 3 + 1] != 1) continue;
       const Vec3 d = camera.direction(x, y);
       const double t = image.depth[p];
-      const double px = camera.eye[0] + d[0] * t, py = camera.eye[1] + d[1] * t, pz = camera.eye[2] + d[2] * t;
+      const double px = camera.eye[0] + d[0] * t, py = camera.eye[1] + d[1] * t,
+                   pz = camera.eye[2] + d[2] * t;
       if (std::abs(py - 2) > 1e-4) continue;
       // Distance from the tower's footprint, in the floor plane.
       const double dx = std::max({24 - px, 0.0, px - 40}), dz = std::max({24 - pz, 0.0, pz - 40});
@@ -452,7 +480,9 @@ TEST(Render, ScenesAreReadKeyByKey) {
   EXPECT_EQ(plain.dag, "/abs/x.svdag");
   EXPECT_FALSE(plain.effects.shadowSun);
   EXPECT_FALSE(plain.effects.ao);
-  const Scene look = parseScene(R"({"dag": "x.svdag", "camera": {"position": [1, 2, 3], "target": [0, 0, 0], "fov": 45}})", "s.json", "");
+  const Scene look = parseScene(
+      R"({"dag": "x.svdag", "camera": {"position": [1, 2, 3], "target": [0, 0, 0], "fov": 45}})",
+      "s.json", "");
   EXPECT_FALSE(look.camera.fit);
   EXPECT_EQ(look.camera.fovDegrees, 45);
 
@@ -464,17 +494,22 @@ TEST(Render, ScenesAreReadKeyByKey) {
     }
     return std::string("no error");
   };
-  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"glow": 1}})"), "scene.json: effects.glow: unknown key");
-  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"ao": {"samples": 0}}})"), "scene.json: effects.ao.samples: must be in 1 .. 4096");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"glow": 1}})"),
+            "scene.json: effects.glow: unknown key");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"ao": {"samples": 0}}})"),
+            "scene.json: effects.ao.samples: must be in 1 .. 4096");
   EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"shading": "phong"}})"),
             "scene.json: effects.shading: expected \"lambert\", \"normal\" or \"depth\"");
   EXPECT_EQ(error(R"({"dag": "a.svdag", "width": 0})"), "scene.json: width: must be in 1 .. 16384");
-  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"shadows": {"sun": [0, 0, 0]}}})"), "scene.json: effects.shadows.sun: must not be zero");
+  EXPECT_EQ(error(R"({"dag": "a.svdag", "effects": {"shadows": {"sun": [0, 0, 0]}}})"),
+            "scene.json: effects.shadows.sun: must not be zero");
   EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [0, 5, 0], "target": [0, 0, 0]}})"),
             "scene.json: camera.up: is parallel to the view direction");
   EXPECT_EQ(error(R"({"width": 10})"), "scene.json: dag: expected the path of a .svdag file");
-  EXPECT_EQ(error(R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
-            "scene.json: camera.up[2]: expected a number");
+  EXPECT_EQ(
+      error(
+          R"({"dag": "a.svdag", "camera": {"position": [1, 1, 1], "target": [0, 0, 0], "up": [0, 1, "x"]}})"),
+      "scene.json: camera.up[2]: expected a number");
   EXPECT_NE(error(R"({"dag": "a.svdag",)").find("scene.json: not JSON: byte"), std::string::npos);
 }
 
@@ -494,7 +529,8 @@ TEST(Render, AFitCameraFramesOneBrickAlikeAtEveryDepth) {
     scene.width = scene.height = 64;
     RenderStats stats;
     const Image image = render(*tracer, WorldTransform{}, scene, &stats);
-    EXPECT_EQ(uint64_t(std::count(image.alpha.begin(), image.alpha.end(), 1.0f)), stats.hits) << depth;
+    EXPECT_EQ(uint64_t(std::count(image.alpha.begin(), image.alpha.end(), 1.0f)), stats.hits)
+        << depth;
     hits.push_back(stats.hits);
   }
   // The brick fills about a third of the picture at every depth; the views
@@ -513,7 +549,8 @@ TEST(Render, ExrColourIsPremultipliedByCoverage) {
   Scene scene;
   scene.width = scene.height = 32;
   const Image image = render(*tracer, WorldTransform{}, scene);
-  const auto dir = std::filesystem::temp_directory_path() / ("svodag-exr-" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("svodag-exr-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::string path = (dir / "a.exr").string();
   writeImage(image, path);
@@ -530,7 +567,8 @@ TEST(Render, ExrColourIsPremultipliedByCoverage) {
   for (size_t p = 0; p < size_t(image.width) * size_t(image.height); ++p) {
     const float* c = &channels[p * 8];
     ASSERT_EQ(c[3], image.alpha[p]) << p;
-    for (int k = 0; k < 3; ++k) ASSERT_EQ(c[k], image.rgb[p * 3 + k] * image.alpha[p]) << "pixel " << p << " channel " << k;
+    for (int k = 0; k < 3; ++k)
+      ASSERT_EQ(c[k], image.rgb[p * 3 + k] * image.alpha[p]) << "pixel " << p << " channel " << k;
     (image.alpha[p] == 1 ? covered : empty) += 1;
     if (image.alpha[p] == 0) {
       EXPECT_GT(image.rgb[p * 3], 0.0f) << "the PNG's background is kept in the Image";
@@ -546,7 +584,8 @@ TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
   Scene scene;
   scene.width = scene.height = 32;
   const Image image = render(*tracer, WorldTransform{}, scene);
-  const auto dir = std::filesystem::temp_directory_path() / ("svodag-render-" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("svodag-render-" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   for (const char* name : {"a.png", "a.exr"}) {
     writeImage(image, (dir / name).string());
@@ -555,7 +594,9 @@ TEST(Render, ImagesAreWrittenAtomicallyAsPngAndExr) {
   EXPECT_THROW(writeImage(image, (dir / "a.unknown-format").string()), Error);
   EXPECT_THROW(writeImage(image, (dir / "missing" / "a.png").string()), Error);
   // Nothing but the two pictures: no temporary left behind.
-  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator()), 2);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir),
+                          std::filesystem::directory_iterator()),
+            2);
   std::filesystem::remove_all(dir);
 }
 

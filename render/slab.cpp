@@ -11,7 +11,8 @@ namespace {
 // The slabs' builder: the levels below the one being done are finished.
 class SlabBuilder {
  public:
-  SlabBuilder(const DagView& dag, std::vector<std::vector<uint32_t>>& slabs, std::vector<std::vector<float>>& voxels)
+  SlabBuilder(const DagView& dag, std::vector<std::vector<uint32_t>>& slabs,
+              std::vector<std::vector<float>>& voxels)
       : dag_(dag), depth_(dag.depth), slabs_(slabs), voxels_(voxels) {}
 
   // The slab and the voxel count of the node at word `word` of interior level `level`.
@@ -22,7 +23,8 @@ class SlabBuilder {
       std::array<uint64_t, 8> bricks{};
       double count = 0;
       for (int i = 0, octant = 0; octant < 8; ++octant)
-        if (mask >> octant & 1) count += double(std::popcount(bricks[size_t(octant)] = dag_.leaves[node[1 + i++]]));
+        if (mask >> octant & 1)
+          count += double(std::popcount(bricks[size_t(octant)] = dag_.leaves[node[1 + i++]]));
       slabs_[size_t(level)][word] = slabOfBricks(bricks);
       voxels_[size_t(level)][word] = float(count);
       return;
@@ -56,7 +58,8 @@ class SlabBuilder {
     uint32_t ref;
     std::array<double, 3> offset;
     double scale;
-    double upper, lower;  // bounds on n.x over its voxels (lower: some voxel's n.x is at least this)
+    double upper,
+        lower;  // bounds on n.x over its voxels (lower: some voxel's n.x is at least this)
   };
 
   // An upper bound on n.x over the voxels of the node (x in its units),
@@ -69,7 +72,8 @@ class SlabBuilder {
   double largest(int level, uint32_t word, const std::array<double, 3>& n) {
     constexpr double kTolerance = 0.5 / 63;
     constexpr int kBudget = 2;
-    const double cornerLift = std::max(n[0], 0.0) + std::max(n[1], 0.0) + std::max(n[2], 0.0);  // a voxel's farthest corner
+    const double cornerLift = std::max(n[0], 0.0) + std::max(n[1], 0.0) +
+                              std::max(n[2], 0.0);  // a voxel's farthest corner
     double reached = -std::numeric_limits<double>::infinity(), accepted = reached;
     int opened = 0;
     stack_.clear();
@@ -96,7 +100,8 @@ class SlabBuilder {
       }
       // The most promising on top (an insertion sort: at most eight).
       for (size_t i = first + 1; i < stack_.size(); ++i)
-        for (size_t k = i; k > first && stack_[k - 1].upper > stack_[k].upper; --k) std::swap(stack_[k - 1], stack_[k]);
+        for (size_t k = i; k > first && stack_[k - 1].upper > stack_[k].upper; --k)
+          std::swap(stack_[k - 1], stack_[k]);
     };
     pushChildren(level, word, {0, 0, 0}, 1.0);
     while (!stack_.empty()) {
@@ -107,7 +112,8 @@ class SlabBuilder {
         const double unit = part.scale * 0.25;  // a voxel's width
         for (uint64_t bits = dag_.leaves[part.ref]; bits != 0; bits &= bits - 1) {
           const auto& [x, y, z] = kBrickVoxel[size_t(std::countr_zero(bits))];
-          reached = std::max(reached, n[0] * part.offset[0] + n[1] * part.offset[1] + n[2] * part.offset[2] +
+          reached = std::max(reached, n[0] * part.offset[0] + n[1] * part.offset[1] +
+                                          n[2] * part.offset[2] +
                                           unit * (n[0] * x + n[1] * y + n[2] * z + cornerLift));
         }
         continue;
@@ -136,17 +142,20 @@ class SlabBuilder {
 std::vector<std::vector<uint32_t>> nodeSlabs(const DagView& dag, int threads) {
   std::vector<std::vector<uint32_t>> slabs(dag.interior.size());
   if (dag.interior.empty()) return slabs;
-  std::vector<std::vector<float>> voxels(dag.interior.size());  // per node, for the children's normals
+  std::vector<std::vector<float>> voxels(
+      dag.interior.size());  // per node, for the children's normals
   for (size_t l = 1; l < dag.interior.size(); ++l) slabs[l].assign(dag.interior[l].size(), kNoSlab);
   threads = std::max(1, threads);
   for (int level = int(dag.interior.size()) - 1; level >= 1; --level) {
     const std::span<const uint32_t> words = dag.interior[size_t(level)];
     voxels[size_t(level)].assign(words.size(), 0);
     std::vector<uint32_t> nodes;  // the words of its nodes' headers
-    for (size_t w = 0; w < words.size(); w += 1 + size_t(std::popcount(childMaskOf(words[w])))) nodes.push_back(uint32_t(w));
+    for (size_t w = 0; w < words.size(); w += 1 + size_t(std::popcount(childMaskOf(words[w]))))
+      nodes.push_back(uint32_t(w));
     auto work = [&](size_t part) {  // a run of nodes each
       SlabBuilder builder(dag, slabs, voxels);
-      const size_t begin = nodes.size() * part / size_t(threads), end = nodes.size() * (part + 1) / size_t(threads);
+      const size_t begin = nodes.size() * part / size_t(threads),
+                   end = nodes.size() * (part + 1) / size_t(threads);
       for (size_t i = begin; i < end; ++i) builder.build(level, nodes[i]);
     };
     std::vector<std::thread> workers;

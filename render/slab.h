@@ -60,8 +60,8 @@ constexpr int kLeastSlabShift = 3;
 
 // The arithmetic is slabPlanes' (render/lanes.h), the wide walk's too.
 inline Slab decodeSlab(uint32_t bits) {
-  const detail::SlabPlanes<double> p =
-      detail::slabPlanes(double(bits & 63), double(bits >> 6 & 63), double(bits >> 12 & 63), double(bits >> 18 & 63));
+  const detail::SlabPlanes<double> p = detail::slabPlanes(
+      double(bits & 63), double(bits >> 6 & 63), double(bits >> 12 & 63), double(bits >> 18 & 63));
   return {{p.n[0], p.n[1], p.n[2]}, p.lo, p.hi};
 }
 inline std::array<double, 3> slabNormal(uint32_t bits) { return decodeSlab(bits).n; }
@@ -106,7 +106,8 @@ inline uint32_t encodeSlab(uint32_t normalCode, double lo, double hi) {
 // (nu = 0 or nu = n_a / m_a). Every nu gives a bound, so rounding only
 // loosens it. With `least`, also the least n.y there (the same for -n,
 // whose corners are the same nu negated).
-inline double largestInSlab(const std::array<double, 3>& n, const Slab& slab, double* least = nullptr) {
+inline double largestInSlab(const std::array<double, 3>& n, const Slab& slab,
+                            double* least = nullptr) {
   auto bound = [&](double nu, double sign) {  // for sign * n
     double sum = nu > 0 ? nu * slab.hi : nu * slab.lo;
     for (int a = 0; a < 3; ++a) sum += std::max(sign * n[size_t(a)] - nu * slab.n[size_t(a)], 0.0);
@@ -131,24 +132,31 @@ inline double largestInSlab(const std::array<double, 3>& n, const Slab& slab, do
 inline std::array<double, 3> leastEigenvector(const std::array<std::array<double, 3>, 3>& m) {
   const double offDiagonal = m[0][1] * m[0][1] + m[0][2] * m[0][2] + m[1][2] * m[1][2];
   const double q = (m[0][0] + m[1][1] + m[2][2]) / 3;
-  const double p2 = (m[0][0] - q) * (m[0][0] - q) + (m[1][1] - q) * (m[1][1] - q) + (m[2][2] - q) * (m[2][2] - q) + 2 * offDiagonal;
+  const double p2 = (m[0][0] - q) * (m[0][0] - q) + (m[1][1] - q) * (m[1][1] - q) +
+                    (m[2][2] - q) * (m[2][2] - q) + 2 * offDiagonal;
   const double p = std::sqrt(p2 / 6);
   double lambda = q;
   if (p > 0) {
     std::array<std::array<double, 3>, 3> b;
     for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) b[size_t(i)][size_t(j)] = (m[size_t(i)][size_t(j)] - (i == j ? q : 0)) / p;
-    const double determinant = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0]) +
+      for (int j = 0; j < 3; ++j)
+        b[size_t(i)][size_t(j)] = (m[size_t(i)][size_t(j)] - (i == j ? q : 0)) / p;
+    const double determinant = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) -
+                               b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0]) +
                                b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
     const double phi = std::acos(std::clamp(determinant / 2, -1.0, 1.0)) / 3;
     lambda = q + 2 * p * std::cos(phi + 2 * 3.14159265358979323846 / 3);  // the least of the three
   }
-  const std::array<double, 3> r0 = {m[0][0] - lambda, m[0][1], m[0][2]}, r1 = {m[1][0], m[1][1] - lambda, m[1][2]},
+  const std::array<double, 3> r0 = {m[0][0] - lambda, m[0][1], m[0][2]},
+                              r1 = {m[1][0], m[1][1] - lambda, m[1][2]},
                               r2 = {m[2][0], m[2][1], m[2][2] - lambda};
   auto cross = [](const std::array<double, 3>& a, const std::array<double, 3>& b) {
-    return std::array<double, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return std::array<double, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                                 a[0] * b[1] - a[1] * b[0]};
   };
-  auto length2 = [](const std::array<double, 3>& v) { return v[0] * v[0] + v[1] * v[1] + v[2] * v[2]; };
+  auto length2 = [](const std::array<double, 3>& v) {
+    return v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+  };
   std::array<double, 3> best = cross(r0, r1);
   for (const auto& c : {cross(r0, r2), cross(r1, r2)})
     if (length2(c) > length2(best)) best = c;
@@ -156,7 +164,9 @@ inline std::array<double, 3> leastEigenvector(const std::array<std::array<double
   // A double least eigenvalue (the points lie on a line, or at a point):
   // any vector orthogonal to a non-zero row will do.
   for (const auto& r : {r0, r1, r2})
-    if (length2(r) > 0) return cross(r, std::abs(r[0]) < std::abs(r[1]) ? std::array<double, 3>{1, 0, 0} : std::array<double, 3>{0, 1, 0});
+    if (length2(r) > 0)
+      return cross(r, std::abs(r[0]) < std::abs(r[1]) ? std::array<double, 3>{1, 0, 0}
+                                                      : std::array<double, 3>{0, 1, 0});
   return {0, 0, 1};
 }
 
@@ -194,22 +204,25 @@ inline uint32_t slabOfBricks(const std::array<uint64_t, 8>& bricks) {
     if (bricks[size_t(k)] == 0) continue;
     const BrickMoments m = momentsOfBrick(bricks[size_t(k)]);
     const std::array<double, 3> o = {4.0 * (k & 1), 4.0 * (k >> 1 & 1), 4.0 * (k >> 2 & 1)};
-    const std::array<std::array<double, 3>, 3> own = {{{m.products[0], m.products[3], m.products[4]},
-                                                       {m.products[3], m.products[1], m.products[5]},
-                                                       {m.products[4], m.products[5], m.products[2]}}};
+    const std::array<std::array<double, 3>, 3> own = {
+        {{m.products[0], m.products[3], m.products[4]},
+         {m.products[3], m.products[1], m.products[5]},
+         {m.products[4], m.products[5], m.products[2]}}};
     count += m.count;
     for (int a = 0; a < 3; ++a) {
       sum[size_t(a)] += m.sum[size_t(a)] + m.count * o[size_t(a)];
       for (int b = 0; b < 3; ++b)
-        products[size_t(a)][size_t(b)] += own[size_t(a)][size_t(b)] + o[size_t(b)] * m.sum[size_t(a)] + o[size_t(a)] * m.sum[size_t(b)] +
-                                          m.count * o[size_t(a)] * o[size_t(b)];
+        products[size_t(a)][size_t(b)] +=
+            own[size_t(a)][size_t(b)] + o[size_t(b)] * m.sum[size_t(a)] +
+            o[size_t(a)] * m.sum[size_t(b)] + m.count * o[size_t(a)] * o[size_t(b)];
     }
   }
   if (count == 0) return kNoSlab;
   std::array<std::array<double, 3>, 3> covariance;
   for (int a = 0; a < 3; ++a)
     for (int b = 0; b < 3; ++b)
-      covariance[size_t(a)][size_t(b)] = products[size_t(a)][size_t(b)] - sum[size_t(a)] * sum[size_t(b)] / count;
+      covariance[size_t(a)][size_t(b)] =
+          products[size_t(a)][size_t(b)] - sum[size_t(a)] * sum[size_t(b)] / count;
   const uint32_t code = slabNormalCode(leastEigenvector(covariance));
   const std::array<double, 3> n = slabNormal(code);
   const double below = std::min(n[0], 0.0) + std::min(n[1], 0.0) + std::min(n[2], 0.0);
@@ -229,17 +242,21 @@ inline uint32_t slabOfBricks(const std::array<uint64_t, 8>& bricks) {
 // The normal that the children's slabs share (children[k] for octant k,
 // where present, holding weight[k] voxels): their normals summed by weight,
 // each turned to agree with the heaviest's. -1 when no child has a slab.
-inline int sharedNormalCode(uint32_t mask, const std::array<uint32_t, 8>& children, const std::array<double, 8>& weight) {
+inline int sharedNormalCode(uint32_t mask, const std::array<uint32_t, 8>& children,
+                            const std::array<double, 8>& weight) {
   int heaviest = -1;
   for (int k = 0; k < 8; ++k)
-    if (mask >> k & 1 && children[size_t(k)] != kNoSlab && (heaviest < 0 || weight[size_t(k)] > weight[size_t(heaviest)])) heaviest = k;
+    if (mask >> k & 1 && children[size_t(k)] != kNoSlab &&
+        (heaviest < 0 || weight[size_t(k)] > weight[size_t(heaviest)]))
+      heaviest = k;
   if (heaviest < 0) return -1;
   const std::array<double, 3> reference = slabNormal(children[size_t(heaviest)]);
   std::array<double, 3> sum{};
   for (int k = 0; k < 8; ++k) {
     if (!(mask >> k & 1) || children[size_t(k)] == kNoSlab) continue;
     const std::array<double, 3> n = slabNormal(children[size_t(k)]);
-    const double sign = n[0] * reference[0] + n[1] * reference[1] + n[2] * reference[2] < 0 ? -1.0 : 1.0;
+    const double sign =
+        n[0] * reference[0] + n[1] * reference[1] + n[2] * reference[2] < 0 ? -1.0 : 1.0;
     for (int a = 0; a < 3; ++a) sum[size_t(a)] += sign * weight[size_t(k)] * n[size_t(a)];
   }
   return int(slabNormalCode(sum));

@@ -24,7 +24,9 @@ using detail::decodeSlab;
 using detail::kNoSlab;
 using detail::Slab;
 
-double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) {
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
 
 // Voxels within `thickness` of a surface given by its signed distance, in
 // a grid of 2^depth.
@@ -35,13 +37,15 @@ std::vector<std::array<int64_t, 3>> voxelsNear(int depth, double thickness, Dist
   for (int64_t x = 0; x < size; ++x)
     for (int64_t y = 0; y < size; ++y)
       for (int64_t z = 0; z < size; ++z)
-        if (std::abs(distance(double(x) + 0.5, double(y) + 0.5, double(z) + 0.5)) < thickness) voxels.push_back({x, y, z});
+        if (std::abs(distance(double(x) + 0.5, double(y) + 0.5, double(z) + 0.5)) < thickness)
+          voxels.push_back({x, y, z});
   return voxels;
 }
 
 Dag dagOf(int depth, const std::vector<std::array<int64_t, 3>>& voxels) {
   std::vector<uint64_t> keys;
-  for (const auto& v : voxels) keys.push_back(mortonEncode({uint32_t(v[0]), uint32_t(v[1]), uint32_t(v[2])}));
+  for (const auto& v : voxels)
+    keys.push_back(mortonEncode({uint32_t(v[0]), uint32_t(v[1]), uint32_t(v[2])}));
   std::sort(keys.begin(), keys.end());
   return reduceToDag(buildSvo(voxelSetFromKeys(depth, keys)));
 }
@@ -52,7 +56,8 @@ uint32_t nodeWord(const DagView& dag, const std::array<int64_t, 3>& v, int level
   uint32_t word = 0;
   for (int l = 0; l < level; ++l) {
     const int shift = dag.depth - 1 - l;
-    const int octant = int((v[0] >> shift & 1) | (v[1] >> shift & 1) << 1 | (v[2] >> shift & 1) << 2);
+    const int octant =
+        int((v[0] >> shift & 1) | (v[1] >> shift & 1) << 1 | (v[2] >> shift & 1) << 2);
     const uint32_t* node = dag.interior[size_t(l)].data() + word;
     const uint32_t mask = childMaskOf(node[0]);
     EXPECT_TRUE(mask >> octant & 1);
@@ -69,7 +74,8 @@ TEST(Slab, EncodingRoundsOutwardsAndAllZeroBitsAreTheWholeCube) {
   EXPECT_EQ(whole.lo, -1);
   EXPECT_EQ(whole.hi, 0);
   // The axes are exact normals.
-  for (const std::array<double, 3>& axis : {std::array<double, 3>{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0, -1, 0}}) {
+  for (const std::array<double, 3>& axis :
+       {std::array<double, 3>{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0, -1, 0}}) {
     const std::array<double, 3> n = detail::slabNormal(detail::slabNormalCode(axis));
     EXPECT_EQ(std::abs(dot(n, axis)), 1.0);
   }
@@ -93,7 +99,8 @@ TEST(Slab, EncodingRoundsOutwardsAndAllZeroBitsAreTheWholeCube) {
     const Slab slab = decodeSlab(bits);
     // n.x is never outside the cube's range: within it, the bounds are at
     // most a step of 1/63 (and the margin) wider at each end.
-    const double innerLo = std::clamp(lo, cube.lo, cube.hi), innerHi = std::clamp(hi, cube.lo, cube.hi);
+    const double innerLo = std::clamp(lo, cube.lo, cube.hi),
+                 innerHi = std::clamp(hi, cube.lo, cube.hi);
     EXPECT_LE(slab.lo, innerLo);
     EXPECT_GE(slab.hi, innerHi);
     EXPECT_GE(slab.lo, innerLo - 1.0 / 63 - 1e-6);
@@ -111,14 +118,16 @@ TEST(Slab, TheLargestValueInACubeCutByASlabIsBoundedTightly) {
     const std::array<double, 3> n = {unit(random), unit(random), unit(random)};
     const uint32_t code = detail::slabNormalCode({unit(random), unit(random), unit(random)});
     const Slab cube = decodeSlab(code);
-    const double lo = cube.lo + 0.8 * fraction(random), hi = std::min(cube.hi, lo + 0.3 * fraction(random) + 0.02);
+    const double lo = cube.lo + 0.8 * fraction(random),
+                 hi = std::min(cube.hi, lo + 0.3 * fraction(random) + 0.02);
     const Slab slab = decodeSlab(detail::encodeSlab(code, lo, hi));
     const double bound = detail::largestInSlab(n, slab);
     // The exact largest value, at a corner of the cut cube: a corner of the
     // cube between the planes, or where an edge of the cube meets a plane.
     double largest = -1e300;
     for (int corner = 0; corner < 8; ++corner) {
-      const std::array<double, 3> y = {double(corner & 1), double(corner >> 1 & 1), double(corner >> 2 & 1)};
+      const std::array<double, 3> y = {double(corner & 1), double(corner >> 1 & 1),
+                                       double(corner >> 2 & 1)};
       const double m = dot(slab.n, y);
       if (m >= slab.lo && m <= slab.hi) largest = std::max(largest, dot(n, y));
       for (int a = 0; a < 3; ++a) {  // the edge from this corner along axis a
@@ -156,10 +165,19 @@ TEST(Slab, EveryVoxelLiesInTheSlabOfEveryNodeThatHoldsItAndSurfacesGetThinSlabs)
   std::mt19937_64 random(33);
   std::uniform_int_distribution<int64_t> coordinate(0, 127);
   std::vector<std::array<int64_t, 3>> scattered;
-  for (int i = 0; i < 3000; ++i) scattered.push_back({coordinate(random), coordinate(random), coordinate(random)});
+  for (int i = 0; i < 3000; ++i)
+    scattered.push_back({coordinate(random), coordinate(random), coordinate(random)});
   const std::vector<Shape> shapes = {
-      {"tilted plane", voxelsNear(depth, 0.9, [](double x, double y, double z) { return (0.3 * x + 0.5 * y + 0.81 * z - 70) / 1.0; }), true},
-      {"sphere", voxelsNear(depth, 0.9, [&](double x, double y, double z) { return std::hypot(x - c, y - c, z - c) - 50; }), true},
+      {"tilted plane",
+       voxelsNear(
+           depth, 0.9,
+           [](double x, double y, double z) { return (0.3 * x + 0.5 * y + 0.81 * z - 70) / 1.0; }),
+       true},
+      {"sphere",
+       voxelsNear(
+           depth, 0.9,
+           [&](double x, double y, double z) { return std::hypot(x - c, y - c, z - c) - 50; }),
+       true},
       {"scattered", scattered, false},
   };
   for (const Shape& shape : shapes) {
@@ -175,7 +193,8 @@ TEST(Slab, EveryVoxelLiesInTheSlabOfEveryNodeThatHoldsItAndSurfacesGetThinSlabs)
         // The voxel's cube, in the node's units: its extreme corners along n.
         double least = 0, most = 0;
         for (int a = 0; a < 3; ++a) {
-          const double lower = double(v[size_t(a)] - corner[size_t(a)]) / double(size), upper = lower + 1.0 / double(size);
+          const double lower = double(v[size_t(a)] - corner[size_t(a)]) / double(size),
+                       upper = lower + 1.0 / double(size);
           least += slab.n[size_t(a)] * (slab.n[size_t(a)] > 0 ? lower : upper);
           most += slab.n[size_t(a)] * (slab.n[size_t(a)] > 0 ? upper : lower);
         }
@@ -205,7 +224,9 @@ TEST(Slab, RaysHitTheSameVoxelsWithTheTracingLayoutsSlabsInFewerSteps) {
   const double c = 128;
   auto sphere = [&](double x, double y, double z) { return std::hypot(x - c, y - c, z - c) - 90; };
   std::vector<std::array<int64_t, 3>> voxels = voxelsNear(depth, 0.9, sphere);
-  for (const auto& v : voxelsNear(depth, 0.9, [](double x, double y, double z) { return 0.2 * x - 0.6 * y + 0.77 * z - 10; }))
+  for (const auto& v : voxelsNear(depth, 0.9, [](double x, double y, double z) {
+         return 0.2 * x - 0.6 * y + 0.77 * z - 10;
+       }))
     voxels.push_back(v);
   std::sort(voxels.begin(), voxels.end());
   voxels.erase(std::unique(voxels.begin(), voxels.end()), voxels.end());
@@ -244,14 +265,16 @@ TEST(Slab, RaysHitTheSameVoxelsWithTheTracingLayoutsSlabsInFewerSteps) {
     for (size_t i = 0; i < rays.size(); ++i) {
       const RayHit plain = inPlace->trace(origins[i], directions[i]);
       const RayHit slabbed = tracing->trace(origins[i], directions[i]);
-      for (const RayHit* h : std::initializer_list<const RayHit*>{&slabbed, &together[i], &scalar[i]}) {
+      for (const RayHit* h :
+           std::initializer_list<const RayHit*>{&slabbed, &together[i], &scalar[i]}) {
         ASSERT_EQ(h->hit, plain.hit) << batch << " " << i;
         ASSERT_EQ(h->t, plain.t) << batch << " " << i;
         ASSERT_EQ(h->voxel, plain.voxel) << batch << " " << i;
         ASSERT_EQ(h->axis, plain.axis) << batch << " " << i;
         ASSERT_EQ(h->normalSign, plain.normalSign) << batch << " " << i;
       }
-      ASSERT_EQ(together[i].steps, scalar[i].steps) << batch << " " << i;  // the vector lanes walk as the scalar walk does
+      ASSERT_EQ(together[i].steps, scalar[i].steps)
+          << batch << " " << i;  // the vector lanes walk as the scalar walk does
       EXPECT_LE(slabbed.steps, plain.steps) << batch << " " << i;
       plainSteps += plain.steps, slabSteps += slabbed.steps;
       hits += plain.hit;

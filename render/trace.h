@@ -26,12 +26,12 @@ namespace svodag {
 
 struct RayHit {
   bool hit = false;
-  double t = 0;                          // distance along the (unnormalized) direction
-  std::array<int64_t, 3> voxel{};        // the voxel hit (the lowest corner of the cube, with a cone)
-  int64_t cubeSize = 1;                  // 1, or the edge of the cube a cone stopped at
-  int axis = 0;                          // the face it was entered through: normal = -sign(dir[axis]) e_axis
-  int normalSign = 0;                    // +1 or -1; 0 when the ray starts inside the voxel
-  uint64_t steps = 0;                    // traversal steps (children entered or crossed)
+  double t = 0;                    // distance along the (unnormalized) direction
+  std::array<int64_t, 3> voxel{};  // the voxel hit (the lowest corner of the cube, with a cone)
+  int64_t cubeSize = 1;            // 1, or the edge of the cube a cone stopped at
+  int axis = 0;        // the face it was entered through: normal = -sign(dir[axis]) e_axis
+  int normalSign = 0;  // +1 or -1; 0 when the ray starts inside the voxel
+  uint64_t steps = 0;  // traversal steps (children entered or crossed)
 };
 
 constexpr double kNoLimit = std::numeric_limits<double>::infinity();
@@ -47,8 +47,8 @@ struct VoxelBox {
 // Origin and direction in voxel units of the grid (world -> voxel is the
 // file's transform). A direction may have zero components; not all three.
 // Only hits at t <= tMax count (shadow and occlusion rays stop early).
-RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction,
-                double tMax = kNoLimit);
+RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin,
+                const std::array<double, 3>& direction, double tMax = kNoLimit);
 
 // The rays origin(i) + t * direction(i), i < size(), as traced together:
 // each of the two spans holds one element per ray, or a single one that
@@ -56,17 +56,25 @@ RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const s
 // direction). Both spans must outlive the batch.
 class RayBatch {
  public:
-  RayBatch(std::span<const std::array<double, 3>> origins, std::span<const std::array<double, 3>> directions)
-      : origins_(origins.data()), directions_(directions.data()), size_(std::max(origins.size(), directions.size())),
-        originStride_(origins.size() == 1 ? 0 : 1), directionStride_(directions.size() == 1 ? 0 : 1) {
+  RayBatch(std::span<const std::array<double, 3>> origins,
+           std::span<const std::array<double, 3>> directions)
+      : origins_(origins.data()),
+        directions_(directions.data()),
+        size_(std::max(origins.size(), directions.size())),
+        originStride_(origins.size() == 1 ? 0 : 1),
+        directionStride_(directions.size() == 1 ? 0 : 1) {
     if (origins.empty() || directions.empty()) size_ = 0;
-    if ((origins.size() != 1 && origins.size() != size_) || (directions.size() != 1 && directions.size() != size_))
-      throw Error(ErrorKind::Internal, "RayBatch: " + std::to_string(origins.size()) + " origins for " +
-                                           std::to_string(directions.size()) + " directions");
+    if ((origins.size() != 1 && origins.size() != size_) ||
+        (directions.size() != 1 && directions.size() != size_))
+      throw Error(ErrorKind::Internal, "RayBatch: " + std::to_string(origins.size()) +
+                                           " origins for " + std::to_string(directions.size()) +
+                                           " directions");
   }
   size_t size() const { return size_; }
   const std::array<double, 3>& origin(size_t i) const { return origins_[i * originStride_]; }
-  const std::array<double, 3>& direction(size_t i) const { return directions_[i * directionStride_]; }
+  const std::array<double, 3>& direction(size_t i) const {
+    return directions_[i * directionStride_];
+  }
 
  private:
   const std::array<double, 3>* origins_;
@@ -97,9 +105,12 @@ class Tracer {
   // ray's cache misses overlap another's steps, or, for the tracing layout,
   // in the lanes of vector registers. Rays that start near each other gain
   // most: a beam of primary rays, or the shadow rays from its hits.
-  virtual void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const {
-    if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
-    for (size_t i = 0; i < rays.size(); ++i) hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
+  virtual void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                         std::span<RayHit> hits) const {
+    if (hits.size() < rays.size())
+      throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+    for (size_t i = 0; i < rays.size(); ++i)
+      hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
   }
   // A distance from `origin` within which no set voxel lies in the pyramid
   // spanned by the four unit directions `corners` (in order around it),
@@ -108,7 +119,8 @@ class Tracer {
   // that no ray inside it hits. Rays of one tile of pixels share it and
   // skip the empty space before it (Laine and Karras's beam optimization,
   // made exact). A tracer that cannot tell returns 0.
-  virtual double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
+  virtual double beamStart(const std::array<double, 3>& origin,
+                           const std::array<std::array<double, 3>, 4>& corners,
                            int64_t cellSize) const {
     return 0;
   }
@@ -135,13 +147,15 @@ enum class DagLayout { InPlace, Tracing };
 // vector registers (the same hits and steps, faster); otherwise, and for
 // rays with a cone, 4 walks in turn for a DAG far larger than the
 // last-level cache (where they wait on memory), else 1.
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace, int interleave = 0);
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace,
+                                      int interleave = 0);
 
 // Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
 // which must outlive the tracer and be a valid encoding (decode() checks).
 // The breadth-first SVO stores child masks only; to find a child the tracer
 // keeps a rank index (one u64 per 8 nodes: the children before them), which
 // bytes() counts. Encoding::MaskPointerDag is the .svdag levels again.
-std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth);
+std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes,
+                                          int depth);
 
 }  // namespace svodag

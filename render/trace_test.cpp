@@ -28,7 +28,8 @@ Dag cubeDag(int depth, int64_t lo, int64_t hi) {
   std::vector<uint64_t> keys;
   for (int64_t x = lo; x < hi; ++x)
     for (int64_t y = lo; y < hi; ++y)
-      for (int64_t z = lo; z < hi; ++z) keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
+      for (int64_t z = lo; z < hi; ++z)
+        keys.push_back(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}));
   return reduceToDag(buildSvo(voxelSetFromKeys(depth, keys)));
 }
 
@@ -115,8 +116,8 @@ TEST(Trace, DiagonalRaysAndRaysFromInside) {
 
 // The first voxel on a ray by brute force: the least entry time into any set
 // voxel's closed cube (slabs), for rays in general position.
-double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels, const std::array<double, 3>& o,
-                       const std::array<double, 3>& d) {
+double bruteForceEntry(const std::vector<std::array<int64_t, 3>>& voxels,
+                       const std::array<double, 3>& o, const std::array<double, 3>& d) {
   double best = INFINITY;
   for (const auto& v : voxels) {
     double t0 = 0, t1 = INFINITY;
@@ -143,14 +144,17 @@ TEST(Trace, EveryTracerFindsTheExactBoxOfTheSetVoxels) {
     for (int i = 0, n = 1 + trial % 7 * 5; i < n; ++i) {
       std::array<int64_t, 3> v;
       for (int a = 0; a < 3; ++a) v[a] = base[a] + (trial < 5 ? 0 : offset(random));
-      for (int a = 0; a < 3; ++a) expected.lo[a] = std::min(expected.lo[a], v[a]), expected.hi[a] = std::max(expected.hi[a], v[a] + 1);
+      for (int a = 0; a < 3; ++a)
+        expected.lo[a] = std::min(expected.lo[a], v[a]),
+        expected.hi[a] = std::max(expected.hi[a], v[a] + 1);
       keys.push_back(mortonEncode({uint32_t(v[0]), uint32_t(v[1]), uint32_t(v[2])}));
     }
     std::sort(keys.begin(), keys.end());
     keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
     const Svo svo = buildSvo(voxelSetFromKeys(depth, keys));
     const Dag dag = reduceToDag(svo);
-    std::vector<std::vector<uint8_t>> encoded = {encodePointerSvo(svo), encodeMaskPointerSvo(svo), encodeBreadthFirstSvo(svo),
+    std::vector<std::vector<uint8_t>> encoded = {encodePointerSvo(svo), encodeMaskPointerSvo(svo),
+                                                 encodeBreadthFirstSvo(svo),
                                                  encodeMaskPointerDag(dag.view())};
     std::vector<std::unique_ptr<Tracer>> tracers;
     tracers.push_back(makeDagTracer(dag.view()));
@@ -262,7 +266,8 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
       for (int batch = 0; batch < 300; ++batch) {
         std::array<double, 3> o = {position(random), position(random), position(random)};
         if (batch % 4 == 2)
-          for (double& x : o) x = std::round(x);  // on planes of the grid: the start's tie rule decides
+          for (double& x : o)
+            x = std::round(x);  // on planes of the grid: the start's tie rule decides
         const double tMax = batch % 5 == 0 ? 10 + start(random) : kNoLimit;
         const double cone = batch % 7 == 0 ? 0.05 : 0;
         const double randomStart = batch % 3 == 0 ? start(random) : 0;
@@ -275,7 +280,8 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
           std::array<double, 3> centre;
           for (int a = 0; a < 3; ++a) centre[a] = double(v[a]) + 0.5 - o[a];
-          const double length = std::sqrt(centre[0] * centre[0] + centre[1] * centre[1] + centre[2] * centre[2]);
+          const double length =
+              std::sqrt(centre[0] * centre[0] + centre[1] * centre[1] + centre[2] * centre[2]);
           for (auto& d : directions)
             for (int a = 0; a < 3; ++a) d[a] = centre[a] / length + 0.01 * unit(random);
           beamStart = std::max(0.0, length - 3 * std::abs(unit(random)) - 1);
@@ -283,8 +289,10 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
         for (auto& d : directions) {
           const auto& v = scattered.voxels[size_t(random() % scattered.voxels.size())];
           if (!beam)
-            for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
-          if (!beam && random() % 6 == 0)  // a diagonal: its plane times tie at every corner it passes
+            for (int a = 0; a < 3; ++a)
+              d[a] = random() % 2 ? double(v[a]) + 0.5 + 0.8 * unit(random) - o[a] : unit(random);
+          if (!beam &&
+              random() % 6 == 0)  // a diagonal: its plane times tie at every corner it passes
             for (int a = 0; a < 3; ++a) d[a] = random() % 2 ? 1 : -1;
           if (random() % 8 == 0) d[random() % 3] = 0, ++parallel;
         }
@@ -296,10 +304,13 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           // half from anywhere.
           const bool block = batch % 12 == 10;
           for (auto& from : origins) {
-            const auto& v = block ? scattered.voxels[60 + size_t(random() % 108)] : scattered.voxels[size_t(random() % scattered.voxels.size())];
+            const auto& v = block ? scattered.voxels[60 + size_t(random() % 108)]
+                                  : scattered.voxels[size_t(random() % scattered.voxels.size())];
             const int axis = int(random() % 3), side = int(random() % 2);
             for (int a = 0; a < 3; ++a) from[a] = double(v[a]) + 0.5 + 0.49 * unit(random);
-            from[axis] = double(v[axis] + side) + (side ? 1 : -1) * (random() % 3 == 0 ? 0.0 : 1e-4);  // on the face: its tie rule
+            from[axis] =
+                double(v[axis] + side) +
+                (side ? 1 : -1) * (random() % 3 == 0 ? 0.0 : 1e-4);  // on the face: its tie rule
           }
           if (batch % 12 == 4) directions.resize(1);
         }
@@ -320,7 +331,8 @@ TEST(Trace, ManyRaysAtOnceGetTheHitsOfOneAtATime) {
           hits += e.hit;
           if (origins.size() > 1) ownOriginHits += e.hit;
           if (layout == DagLayout::Tracing) continue;
-          ASSERT_LE(found[i].steps, e.steps);  // fewer where the batch's shared start saves the way down
+          ASSERT_LE(found[i].steps,
+                    e.steps);  // fewer where the batch's shared start saves the way down
           stepsSaved += e.steps - found[i].steps;
           if (origins.size() > 1) ownOriginStepsSaved += e.steps - found[i].steps;
         }
@@ -343,9 +355,11 @@ TEST(Trace, BeamStartsAreTheSameInVectorLanesAndBoundEveryRayOfTheBeam) {
   std::mt19937_64 random(4242);
   const Scattered scattered = scatteredVoxels(random);
   const Dag dag = reduceToDag(buildSvo(scattered.set));
-  std::uniform_real_distribution<double> position(-40, 72), unit(-1, 1), width(0.001, 0.3), part(0, 1);
+  std::uniform_real_distribution<double> position(-40, 72), unit(-1, 1), width(0.001, 0.3),
+      part(0, 1);
   for (DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing}) {
-    const auto lanes = makeDagTracer(dag.view(), layout, 0), scalar = makeDagTracer(dag.view(), layout, 1);
+    const auto lanes = makeDagTracer(dag.view(), layout, 0),
+               scalar = makeDagTracer(dag.view(), layout, 1);
     int bounded = 0, empty = 0;
     for (int beam = 0; beam < 3000; ++beam) {
       const std::array<double, 3> eye = {position(random), position(random), position(random)};
@@ -357,13 +371,15 @@ TEST(Trace, BeamStartsAreTheSameInVectorLanesAndBoundEveryRayOfTheBeam) {
       std::array<std::array<double, 3>, 4> corners;
       const double su[4] = {-1, 1, 1, -1}, sv[4] = {-1, -1, 1, 1};
       for (int k = 0; k < 4; ++k)
-        for (int a = 0; a < 3; ++a) corners[size_t(k)][a] = forward[a] + w * (su[k] * right[a] + sv[k] * up[a]);
+        for (int a = 0; a < 3; ++a)
+          corners[size_t(k)][a] = forward[a] + w * (su[k] * right[a] + sv[k] * up[a]);
       for (auto& c : corners) {
         const double length = std::sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
         for (double& x : c) x /= length;
       }
       const int64_t cell = int64_t{1} << (random() % 4);
-      const double tLanes = lanes->beamStart(eye, corners, cell), tScalar = scalar->beamStart(eye, corners, cell);
+      const double tLanes = lanes->beamStart(eye, corners, cell),
+                   tScalar = scalar->beamStart(eye, corners, cell);
       ASSERT_EQ(std::bit_cast<uint64_t>(tLanes), std::bit_cast<uint64_t>(tScalar)) << beam;
       if (tScalar == kNoLimit) {
         ++empty;
@@ -375,7 +391,8 @@ TEST(Trace, BeamStartsAreTheSameInVectorLanesAndBoundEveryRayOfTheBeam) {
         const double a = part(random), b = part(random);
         std::array<double, 3> d;
         for (int k = 0; k < 3; ++k)
-          d[k] = (1 - b) * ((1 - a) * corners[0][k] + a * corners[1][k]) + b * ((1 - a) * corners[3][k] + a * corners[2][k]);
+          d[k] = (1 - b) * ((1 - a) * corners[0][k] + a * corners[1][k]) +
+                 b * ((1 - a) * corners[3][k] + a * corners[2][k]);
         const double length = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         for (double& x : d) x /= length;
         const RayHit h = scalar->trace(eye, d);
@@ -393,7 +410,8 @@ TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {
   // A direction component barely above the subnormals, from far away: the
   // plane times overflow, and a ray that only gets there at t = inf misses
   // (no tie rule means anything there), in trace() and traceMany() alike.
-  const Dag corners = reduceToDag(buildSvo(voxelSetFromKeys(5, {mortonEncode({31, 0, 0}), mortonEncode({31, 31, 31})})));
+  const Dag corners = reduceToDag(
+      buildSvo(voxelSetFromKeys(5, {mortonEncode({31, 0, 0}), mortonEncode({31, 31, 31})})));
   const auto a = makeDagTracer(corners.view());
   const std::array<double, 3> far = {-1e10, 0.5, 0.5}, slow = {1e-300, 0, 0};
   EXPECT_FALSE(a->trace(far, slow).hit);
@@ -404,7 +422,8 @@ TEST(Trace, OverflowingTimesAndSubnormalComponentsGiveOneAnswerEverywhere) {
   // row y = 15 (empty), and so must a batch's shared start, though
   // o + t * d lies past y = 16 at this t: started in the node above y = 16,
   // the row's bits would take it to the voxel at y = 19.
-  const Dag row = reduceToDag(buildSvo(voxelSetFromKeys(5, {0, mortonEncode({11, 19, 8})})));  // (0, 0, 0) widens the box to the ray
+  const Dag row = reduceToDag(buildSvo(
+      voxelSetFromKeys(5, {0, mortonEncode({11, 19, 8})})));  // (0, 0, 0) widens the box to the ray
   for (int ways = 1; ways <= 2; ++ways) {
     const auto b = makeDagTracer(row.view(), DagLayout::InPlace, ways);
     const std::array<double, 3> o = {-90, 16 - 5e-7, 8.5}, d = {1e-301, 1e-309, 0};
@@ -430,7 +449,8 @@ TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
   const RayHit h = traceRay(dag.view(), {1, 1, 2.5}, {1, 1, 0});
   ASSERT_TRUE(h.hit);
   EXPECT_EQ(h.t, 3);
-  EXPECT_TRUE((h.voxel == std::array<int64_t, 3>{3, 4, 2} || h.voxel == std::array<int64_t, 3>{4, 3, 2}));
+  EXPECT_TRUE(
+      (h.voxel == std::array<int64_t, 3>{3, 4, 2} || h.voxel == std::array<int64_t, 3>{4, 3, 2}));
   // The same where the two planes belong to different levels: x = 4 is the
   // root's mid-plane, y = 2 that of the node the ray enters after it.
   std::vector<uint64_t> stair;
@@ -443,7 +463,8 @@ TEST(Trace, ThroughCornersAndEdgesTheRayStepsToFaceNeighbours) {
   const RayHit s = traceRay(stairDag.view(), {1.5, -0.5, 2.5}, {1, 1, 0});
   ASSERT_TRUE(s.hit);
   EXPECT_EQ(s.t, 2.5);
-  EXPECT_TRUE((s.voxel == std::array<int64_t, 3>{3, 2, 2} || s.voxel == std::array<int64_t, 3>{4, 1, 2}));
+  EXPECT_TRUE(
+      (s.voxel == std::array<int64_t, 3>{3, 2, 2} || s.voxel == std::array<int64_t, 3>{4, 1, 2}));
   // And through a corner in 3D: voxels around the point (4,4,4) that touch
   // it only at that point or along edges.
   std::vector<uint64_t> corner = {mortonEncode({4, 3, 3})};
@@ -474,7 +495,8 @@ TEST(Trace, AStartThatLandsInAVoxelIsTracedAgainFromTheOrigin) {
   const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(5, keys)));
   const auto tracer = makeDagTracer(dag.view());
   const RayHit exact = tracer->trace({12.5, 12.5, -3}, {0, 0, 1});
-  const RayHit late = tracer->trace({12.5, 12.5, -3}, {0, 0, 1}, kNoLimit, 0, 14.2);  // inside the block
+  const RayHit late =
+      tracer->trace({12.5, 12.5, -3}, {0, 0, 1}, kNoLimit, 0, 14.2);  // inside the block
   ASSERT_TRUE(exact.hit);
   EXPECT_EQ(exact.t, 11);
   EXPECT_EQ(late.hit, exact.hit);
@@ -499,7 +521,8 @@ TEST(Trace, DeepGrids) {
   const int64_t base = 777216;
   for (int x = 0; x < 4; ++x)
     for (int y = 0; y < 4; ++y)
-      for (int z = 0; z < 4; ++z) keys.push_back(mortonEncode({uint32_t(base + x), uint32_t(base + y), uint32_t(base + z)}));
+      for (int z = 0; z < 4; ++z)
+        keys.push_back(mortonEncode({uint32_t(base + x), uint32_t(base + y), uint32_t(base + z)}));
   const Dag deep = reduceToDag(buildSvo(voxelSetFromKeys(20, keys)));
   const auto copied = makeDagTracer(deep.view(), DagLayout::Tracing);
   for (int i = 0; i <= 8; ++i) {
@@ -521,13 +544,17 @@ TEST(Trace, DeepGrids) {
   for (int x = 0; x < 4; ++x)
     for (int y = 0; y < 4; ++y)
       for (int z = 0; z < 4; ++z)
-        if ((x + y + z) % 2 == 0) keys.push_back(mortonEncode({uint32_t(corner + x), uint32_t(corner + y), uint32_t(corner + z)}));
+        if ((x + y + z) % 2 == 0)
+          keys.push_back(
+              mortonEncode({uint32_t(corner + x), uint32_t(corner + y), uint32_t(corner + z)}));
   const Dag deepest = reduceToDag(buildSvo(voxelSetFromKeys(kMaxDepth, keys)));
   const auto tracer = makeDagTracer(deepest.view(), DagLayout::Tracing);
-  const std::array<double, 3> eye = {double(corner) - 30.25, double(corner) - 20.5, double(corner) - 40};
+  const std::array<double, 3> eye = {double(corner) - 30.25, double(corner) - 20.5,
+                                     double(corner) - 40};
   std::vector<std::array<double, 3>> directions;
   for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) directions.push_back({30.25 + 0.5 * i - 0.1, 20.5 + 0.5 * j - 0.2, 40 + 1.0});
+    for (int j = 0; j < 9; ++j)
+      directions.push_back({30.25 + 0.5 * i - 0.1, 20.5 + 0.5 * j - 0.2, 40 + 1.0});
   std::vector<RayHit> found(directions.size());
   const RayBatch rays(std::span(&eye, 1), directions);
   tracer->traceMany(rays, kNoLimit, 0, 0, found);
@@ -550,15 +577,19 @@ TEST(Trace, DeepGrids) {
   // levels down, start next to it, in its 2x2x2 group: two steps through
   // empty voxels, two down into the next brick's group, one onto the voxel,
   // not one more per level on the way down from the root.
-  const std::array<double, 3> nextTo = {double(corner) + 0.5, double(corner) + 1.5, double(corner) - 1e-4};
+  const std::array<double, 3> nextTo = {double(corner) + 0.5, double(corner) + 1.5,
+                                        double(corner) - 1e-4};
   const auto inPlace = makeDagTracer(deepest.view());
   for (const Tracer* t : {tracer.get(), inPlace.get()}) {
     const std::array<double, 3> up = {0, 0, 1};
     RayHit h;
-    t->traceMany(RayBatch(std::span(&nextTo, 1), std::span(&up, 1)), kNoLimit, 0, 0, std::span(&h, 1));
+    t->traceMany(RayBatch(std::span(&nextTo, 1), std::span(&up, 1)), kNoLimit, 0, 0,
+                 std::span(&h, 1));
     ASSERT_TRUE(h.hit);
     EXPECT_EQ(h.voxel, t->trace(nextTo, up).voxel);
-    EXPECT_EQ(h.voxel, (std::array<int64_t, 3>{corner, corner + 1, corner + 1}));  // (corner, corner + 1, corner) is empty
+    EXPECT_EQ(h.voxel,
+              (std::array<int64_t, 3>{corner, corner + 1,
+                                      corner + 1}));  // (corner, corner + 1, corner) is empty
     EXPECT_EQ(h.steps, 5u);
   }
 }

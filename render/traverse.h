@@ -11,7 +11,8 @@
 //   Ref root() const;
 //   uint32_t mask(int level, Ref node) const;
 //   Ref child(int level, Ref node, uint32_t mask, int octant) const;  // set bits only
-//   static uint32_t slab(Ref child);      // optional: the slab of a child 8 or more wide (render/slab.h)
+//   static uint32_t slab(Ref child);      // optional: the slab of a child 8 or more wide
+//   (render/slab.h)
 //
 // The traversal is stack-based and visits children front to back: in each
 // node, the child the ray is in is found from the node's three mid-planes,
@@ -117,8 +118,9 @@ class RayWalk {
   // (WideWalk::prepare, render/traverse_wide.h, sets rays up four at a time
   // through the same formulas, render/lanes.h; only the choices are its
   // own, lane masks for these branches.)
-  bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-             double coneSlope, double tMin, const SharedStart* shared = nullptr, bool slabs = true) {
+  bool start(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
+             const std::array<double, 3>& d, double tMax, double coneSlope, double tMin,
+             const SharedStart* shared = nullptr, bool slabs = true) {
     result_ = RayHit{};
     retrace_ = false;
     // Slabs are for exact voxels: a cone stops at cubes that hold voxels,
@@ -172,7 +174,8 @@ class RayWalk {
         if (!(mo[a] >= double(lo[a]) && mo[a] < double(hi[a]))) return false;
         continue;
       }
-      const double t0 = detail::planeTime(double(lo[a]), mo[a], inv[a]), t1 = detail::planeTime(double(hi[a]), mo[a], inv[a]);
+      const double t0 = detail::planeTime(double(lo[a]), mo[a], inv[a]),
+                   t1 = detail::planeTime(double(hi[a]), mo[a], inv[a]);
       if (t0 > t_) t_ = t0, axis_ = a;
       tExit = std::min(tExit, t1);
     }
@@ -194,7 +197,9 @@ class RayWalk {
         speed_[a] = moving[a] ? std::abs(d[a]) : 0.0;
       }
     }
-    if constexpr (kSlabs) slabMargin_ = detail::slabMargin(largestMagnitude(o), double(gridSize_)), reach_ = largestMagnitude(speed_);
+    if constexpr (kSlabs)
+      slabMargin_ = detail::slabMargin(largestMagnitude(o), double(gridSize_)),
+      reach_ = largestMagnitude(speed_);
     c_ = {0, 0, 0};
     shift_ = depth_ - 1;
     starting_ = true;
@@ -204,14 +209,19 @@ class RayWalk {
       // Every level above the node is a child no smaller than it: no cone
       // may stop there, or the walk from the root would have.
       bool inside = !(coneSlope > 0 && double(size) <= coneSlope * t_);
-      const double margin = detail::startMargin(largestMagnitude(o), t_, largestMagnitude(d), double(gridSize_));
+      const double margin =
+          detail::startMargin(largestMagnitude(o), t_, largestMagnitude(d), double(gridSize_));
       for (int a = 0; a < 3; ++a) {
-        const double p = moving[a] ? o[a] + t_ * d[a] : o[a];  // where the walk has it (a subnormal component counts as 0)
-        inside = inside && p >= double(shared->lo[a]) + margin && p <= double(shared->lo[a] + size) - margin;
+        const double p = moving[a]
+                             ? o[a] + t_ * d[a]
+                             : o[a];  // where the walk has it (a subnormal component counts as 0)
+        inside = inside && p >= double(shared->lo[a]) + margin &&
+                 p <= double(shared->lo[a] + size) - margin;
       }
       if (inside) {
         for (int s = shared->shift; s < depth_; ++s) stack_[size_t(s)] = shared->path[size_t(s)];
-        for (int a = 0; a < 3; ++a) c_[a] = flip_ >> a & 1 ? gridSize_ - size - shared->lo[a] : shared->lo[a];
+        for (int a = 0; a < 3; ++a)
+          c_[a] = flip_ >> a & 1 ? gridSize_ - size - shared->lo[a] : shared->lo[a];
         shift_ = shared->shift;
       }
     }
@@ -227,11 +237,17 @@ class RayWalk {
 
   bool allMoving() const { return allMoving_; }
 
-  static double largestMagnitude(const std::array<double, 3>& v) { return std::max({std::abs(v[0]), std::abs(v[1]), std::abs(v[2])}); }
+  static double largestMagnitude(const std::array<double, 3>& v) {
+    return std::max({std::abs(v[0]), std::abs(v[1]), std::abs(v[2])});
+  }
   // The limit on t that start() sets for every ray with limit tMax.
-  static double timeLimit(double tMax) { return std::min(tMax, std::numeric_limits<double>::max()); }
+  static double timeLimit(double tMax) {
+    return std::min(tMax, std::numeric_limits<double>::max());
+  }
   // The bound on steps that start() sets for every ray in a grid of `depth`.
-  static uint64_t stepLimit(int depth) { return uint64_t(3 * depth + 3) * uint64_t(3 * (int64_t{1} << depth) + 3); }
+  static uint64_t stepLimit(int depth) {
+    return uint64_t(3 * depth + 3) * uint64_t(3 * (int64_t{1} << depth) + 3);
+  }
 
   // Every step to the walk's end, after a start() that returned true.
   [[gnu::always_inline]] void run(const Tree& tree) {
@@ -251,11 +267,13 @@ class RayWalk {
   // A hit on the cube `size` wide at mirrored corner c, entered through a
   // plane of `axis` (-1: none, the walk started in it) at time t, into
   // `hit` (its steps stay as counted).
-  static void recordHit(RayHit& hit, const std::array<int64_t, 3>& c, int64_t size, int flip, int axis, double t, int64_t gridSize) {
+  static void recordHit(RayHit& hit, const std::array<int64_t, 3>& c, int64_t size, int flip,
+                        int axis, double t, int64_t gridSize) {
     hit.hit = true;
     hit.t = t;
     hit.cubeSize = size;
-    for (int a = 0; a < 3; ++a) hit.voxel[size_t(a)] = flip >> a & 1 ? gridSize - size - c[size_t(a)] : c[size_t(a)];
+    for (int a = 0; a < 3; ++a)
+      hit.voxel[size_t(a)] = flip >> a & 1 ? gridSize - size - c[size_t(a)] : c[size_t(a)];
     hit.axis = axis < 0 ? 0 : axis;
     hit.normalSign = axis < 0 ? 0 : (flip >> axis & 1 ? 1 : -1);
   }
@@ -263,13 +281,15 @@ class RayWalk {
   // One step: into a child, or past one. False when the walk is over.
   // kAllMoving: the ray moves along every axis (allMoving()).
   template <bool kAllMoving>
-  [[gnu::always_inline]] bool step(const Tree& tree) {  // inlined into its loop, which then keeps the walk in registers
+  [[gnu::always_inline]] bool step(
+      const Tree& tree) {  // inlined into its loop, which then keeps the walk in registers
     if (result_.steps >= maxSteps_) return false;
     ++result_.steps;
     const int shift = shift_;
     const Node node = stack_[size_t(shift)];
     const int64_t c0 = c_[0], c1 = c_[1], c2 = c_[2];
-    const int octant = int((c0 >> shift & 1) | (c1 >> shift & 1) << 1 | (c2 >> shift & 1) << 2) ^ flip_;  // real, not mirrored
+    const int octant = int((c0 >> shift & 1) | (c1 >> shift & 1) << 1 | (c2 >> shift & 1) << 2) ^
+                       flip_;  // real, not mirrored
     const int64_t half = int64_t{1} << shift;
     if (node.mask >> octant & 1) {
       // A voxel, or (with a cone) a non-empty cube no wider than the cone.
@@ -312,14 +332,16 @@ class RayWalk {
   [[gnu::always_inline]] bool pass(int64_t c0, int64_t c1, int64_t c2, int64_t half) {
     // Past the empty cube: through its exit plane met first (ties: the
     // lowest axis first, so every step is to a face neighbour).
-    const double e0 = planeTime(0, c0 + half), e1 = planeTime(1, c1 + half), e2 = planeTime(2, c2 + half);
+    const double e0 = planeTime(0, c0 + half), e1 = planeTime(1, c1 + half),
+                 e2 = planeTime(2, c2 + half);
     // Chosen by arithmetic, not branches (the compiler branches on the
     // ternary form): which plane comes first is as good as random, and a
     // mispredicted branch costs more than the rest of the step.
     const double tNearXY = minOf(e0, e1);  // e1 < e0 ? e1 : e0
     const double tNext = minOf(tNearXY, e2);
     if (!(tNext <= tMax_)) return false;  // beyond the limit (or nowhere: no axis moves)
-    const int64_t onZ = int64_t(e2 < tNearXY), onY = int64_t(e1 < e0) & (onZ ^ 1), onX = (onZ | onY) ^ 1;
+    const int64_t onZ = int64_t(e2 < tNearXY), onY = int64_t(e1 < e0) & (onZ ^ 1),
+                  onX = (onZ | onY) ^ 1;
     const int64_t n0 = c0 + (half & -onX), n1 = c1 + (half & -onY), n2 = c2 + (half & -onZ);
     if ((n0 | n1 | n2) >> depth_) return false;  // out of the grid
     t_ = std::max(t_, tNext);
@@ -337,7 +359,9 @@ class RayWalk {
     return true;
   }
 
-  double planeTime(int a, int64_t k) const { return detail::planeTime(double(k), base_[size_t(a)], scale_[size_t(a)]); }
+  double planeTime(int a, int64_t k) const {
+    return detail::planeTime(double(k), base_[size_t(a)], scale_[size_t(a)]);
+  }
 
   // Trees whose nodes carry slabs (render/slab.h): Tree::slab(child).
   static constexpr bool kSlabs = requires(Ref ref) { Tree::slab(ref); };
@@ -348,18 +372,23 @@ class RayWalk {
   // the slab, or kNoLimit when it stays on one side (then it touches none
   // of the cube's voxels). The arithmetic is slabSpan's (render/lanes.h),
   // WideWalk's too.
-  [[gnu::always_inline]] double slabEntry(uint32_t bits, int64_t c0, int64_t c1, int64_t c2, int64_t size) const {
+  [[gnu::always_inline]] double slabEntry(uint32_t bits, int64_t c0, int64_t c1, int64_t c2,
+                                          int64_t size) const {
     if (bits == kNoSlab) return t_;
     const Slab slab = decodeSlab(bits);
-    const double tExit = minOf(minOf(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
+    const double tExit =
+        minOf(minOf(planeTime(0, c0 + size), planeTime(1, c1 + size)), planeTime(2, c2 + size));
     const int64_t halfSize = size >> 1;
     const double centre[3] = {double(c0 + halfSize), double(c1 + halfSize), double(c2 + halfSize)};
     double mirrored[3];
-    for (int a = 0; a < 3; ++a) mirrored[a] = flip_ >> a & 1 ? -slab.n[size_t(a)] : slab.n[size_t(a)];
+    for (int a = 0; a < 3; ++a)
+      mirrored[a] = flip_ >> a & 1 ? -slab.n[size_t(a)] : slab.n[size_t(a)];
     const double lift = (slab.n[0] + slab.n[1] + slab.n[2]) * 0.5;
-    const SlabSpan<double> span =
-        slabSpan(mirrored, lift, slab.lo, slab.hi, origin_, centre, speed_, double(size), t_, tExit, slabMargin_, reach_);
-    if ((span.atEntry < span.lo && span.atExit < span.lo) || (span.atEntry > span.hi && span.atExit > span.hi)) return kNoLimit;
+    const SlabSpan<double> span = slabSpan(mirrored, lift, slab.lo, slab.hi, origin_, centre,
+                                           speed_, double(size), t_, tExit, slabMargin_, reach_);
+    if ((span.atEntry < span.lo && span.atExit < span.lo) ||
+        (span.atEntry > span.hi && span.atExit > span.hi))
+      return kNoLimit;
     if (!(span.atEntry < span.lo || span.atEntry > span.hi)) return t_;  // also NaN
     // It meets the nearer bound this long after t_, and no later than it
     // leaves the cube.
@@ -375,12 +404,15 @@ class RayWalk {
   [[gnu::always_inline]] void pickChild() {
     const int shift = shift_;
     const int64_t half = int64_t{1} << shift;
-    const double m0 = planeTime(0, c_[0] + half), m1 = planeTime(1, c_[1] + half), m2 = planeTime(2, c_[2] + half);
+    const double m0 = planeTime(0, c_[0] + half), m1 = planeTime(1, c_[1] + half),
+                 m2 = planeTime(2, c_[2] + half);
     const double t = t_;
     const bool starting = starting_;
-    bool u0 = (m0 < t) | (starting & (m0 == t)), u1 = (m1 < t) | (starting & (m1 == t)), u2 = (m2 < t) | (starting & (m2 == t));
+    bool u0 = (m0 < t) | (starting & (m0 == t)), u1 = (m1 < t) | (starting & (m1 == t)),
+         u2 = (m2 < t) | (starting & (m2 == t));
     if constexpr (!kAllMoving) {
-      u0 |= bool(fixedCell_[0] >> shift & 1), u1 |= bool(fixedCell_[1] >> shift & 1), u2 |= bool(fixedCell_[2] >> shift & 1);
+      u0 |= bool(fixedCell_[0] >> shift & 1), u1 |= bool(fixedCell_[1] >> shift & 1),
+          u2 |= bool(fixedCell_[2] >> shift & 1);
     }
     c_[0] += int64_t(u0) << shift, c_[1] += int64_t(u1) << shift, c_[2] += int64_t(u2) << shift;
   }
@@ -396,13 +428,15 @@ class RayWalk {
   // along (else 0).
   std::array<double, 3> origin_{}, speed_{};
   double slabMargin_ = 0, reach_ = 0;
-  std::array<int64_t, 3> fixedCell_{}, c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
+  std::array<int64_t, 3> fixedCell_{},
+      c_{};  // c_: the mirrored corner of the cube the walk is in, 2^shift_ wide
   Stack& stack_;
 };
 
 template <class Tree>
-RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o, const std::array<double, 3>& d, double tMax,
-                double coneSlope, double tMin = 0, bool slabs = true) {
+RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
+                const std::array<double, 3>& d, double tMax, double coneSlope, double tMin = 0,
+                bool slabs = true) {
   typename RayWalk<Tree>::Stack stack;
   RayWalk<Tree> walk(stack);
   if (walk.start(tree, bounds, o, d, tMax, coneSlope, tMin, nullptr, slabs)) walk.run(tree);
@@ -417,12 +451,15 @@ RayHit traverse(const Tree& tree, const VoxelBox& bounds, const std::array<doubl
 // starts elsewhere, where it enters the set voxels' box, is checked there
 // and starts from the root.)
 template <class Tree>
-typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch& rays, double tMin) {
+typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch& rays,
+                                                double tMin) {
   typename RayWalk<Tree>::SharedStart shared;
   if (tree.empty() || rays.size() == 0 || !(tMin >= 0) || !std::isfinite(tMin)) return shared;
   std::array<double, 3> lo, hi;
-  lo.fill(std::numeric_limits<double>::infinity()), hi.fill(-std::numeric_limits<double>::infinity());
-  double reach = 0, far = 0;  // the largest direction component and origin coordinate, for the margin
+  lo.fill(std::numeric_limits<double>::infinity()),
+      hi.fill(-std::numeric_limits<double>::infinity());
+  double reach = 0,
+         far = 0;  // the largest direction component and origin coordinate, for the margin
   for (size_t i = 0; i < rays.size(); ++i) {
     const std::array<double, 3>& o = rays.origin(i);
     const std::array<double, 3>& d = rays.direction(i);
@@ -471,22 +508,27 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
 // that start in sharedStart's node begin there), with kWays walks
 // interleaved a step at a time.
 template <class Tree, int kWays>
-void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double coneSlope, double tMin,
-                  RayHit* hits) {
+void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax,
+                  double coneSlope, double tMin, RayHit* hits) {
   const auto shared = sharedStart(tree, rays, tMin);
   const size_t count = rays.size();
   std::array<typename RayWalk<Tree>::Stack, kWays> stacks;
   auto walks = [&]<size_t... w>(std::index_sequence<w...>) {
     return std::array<RayWalk<Tree>, kWays>{RayWalk<Tree>(stacks[w])...};
-  }(std::make_index_sequence<kWays>{});
+  }
+  (std::make_index_sequence<kWays>{});
   auto finish = [&](RayWalk<Tree>& walk, size_t i) {
-    hits[i] = walk.retrace() ? traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, 0, false) : walk.result();
+    hits[i] = walk.retrace() ? traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax,
+                                        coneSlope, 0, false)
+                             : walk.result();
   };
   if constexpr (kWays == 1) {
     // One at a time: the walk's scalars stay in registers.
     RayWalk<Tree>& walk = walks[0];
     for (size_t i = 0; i < count; ++i) {
-      if (walk.start(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, tMin, &shared)) walk.run(tree);
+      if (walk.start(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, tMin,
+                     &shared))
+        walk.run(tree);
       finish(walk, i);
     }
     return;
@@ -501,7 +543,8 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays
     while (next < count) {
       const size_t i = next++;
       ray[size_t(w)] = i;
-      if (!walk.start(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, tMin, &shared)) {
+      if (!walk.start(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, tMin,
+                      &shared)) {
         finish(walk, i);
       } else if (!walk.allMoving()) {
         walk.run(tree);
@@ -550,13 +593,15 @@ template <class D>
 // `half` wide, that are not outside a side plane of the pyramid
 // (nodeValue[i]: plane i's value at q), and each one's squared distance
 // from the apex.
-inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>& nodeValue, const std::array<int64_t, 3>& q, int64_t half,
+inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>& nodeValue,
+                                  const std::array<int64_t, 3>& q, int64_t half,
                                   std::array<double, 8>& distances) {
   uint32_t inside = 0;
   for (int octant = 0; octant < 8; ++octant) {
     bool out = false;
     for (int i = 0; i < 4; ++i)
-      out |= outsideSidePlane(nodeValue[size_t(i)], double(half), p.offset[size_t(i)][size_t(octant)], p.margin[size_t(i)]);
+      out |= outsideSidePlane(nodeValue[size_t(i)], double(half),
+                              p.offset[size_t(i)][size_t(octant)], p.margin[size_t(i)]);
     inside |= uint32_t(!out) << octant;
     double sum = 0;
     for (int a = 0; a < 3; ++a) {
@@ -568,13 +613,15 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
   return inside;
 }
 // The same, for octants 0-3 and 4-7 in AVX2 lanes.
-[[gnu::target("avx2")]] inline uint32_t childrenInPyramidInLanes(const Pyramid& p, const std::array<double, 4>& nodeValue,
-                                                                 const std::array<int64_t, 3>& q, int64_t half, std::array<double, 8>& distances) {
+[[gnu::target("avx2")]] inline uint32_t childrenInPyramidInLanes(
+    const Pyramid& p, const std::array<double, 4>& nodeValue, const std::array<int64_t, 3>& q,
+    int64_t half, std::array<double, 8>& distances) {
   const __m256d width = _mm256_set1_pd(double(half)), zero = _mm256_setzero_pd();
   __m256i out[2] = {_mm256_setzero_si256(), _mm256_setzero_si256()};
   for (int i = 0; i < 4; ++i)
     for (int k = 0; k < 2; ++k)
-      out[k] |= __m256i(outsideSidePlane(_mm256_set1_pd(nodeValue[size_t(i)]), width, _mm256_loadu_pd(&p.offset[size_t(i)][size_t(4 * k)]),
+      out[k] |= __m256i(outsideSidePlane(_mm256_set1_pd(nodeValue[size_t(i)]), width,
+                                         _mm256_loadu_pd(&p.offset[size_t(i)][size_t(4 * k)]),
                                          _mm256_set1_pd(p.margin[size_t(i)])));
   // Octant bits on x and y within each half; z is the half.
   const __m256d onX = _mm256_setr_pd(0, 1, 0, 1), onY = _mm256_setr_pd(0, 0, 1, 1);
@@ -584,16 +631,18 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
     for (int a = 0; a < 3; ++a) {
       // lo = q + bit * half, exact in a double as in the int64 (both far
       // below 2^53).
-      const __m256d lo = _mm256_add_pd(_mm256_set1_pd(double(q[size_t(a)])), _mm256_mul_pd(bit[a], width));
+      const __m256d lo =
+          _mm256_add_pd(_mm256_set1_pd(double(q[size_t(a)])), _mm256_mul_pd(bit[a], width));
       const __m256d hi = _mm256_add_pd(lo, width);
       const __m256d apex = _mm256_set1_pd(p.apex[size_t(a)]);
       sum = addGapSquared(sum, apex, lo, hi);
     }
     _mm256_storeu_pd(&distances[size_t(4 * k)], sum);
   }
-  return uint32_t(~(_mm256_movemask_pd(_mm256_castsi256_pd(out[0])) | _mm256_movemask_pd(_mm256_castsi256_pd(out[1])) << 4)) & 0xff;
+  return uint32_t(~(_mm256_movemask_pd(_mm256_castsi256_pd(out[0])) |
+                    _mm256_movemask_pd(_mm256_castsi256_pd(out[1])) << 4)) &
+         0xff;
 }
-
 
 // A lower bound on the distance from `o` to every set voxel in the pyramid
 // with apex `o` spanned by the four directions `corner` (in order around
@@ -614,13 +663,17 @@ inline uint32_t childrenInPyramid(const Pyramid& p, const std::array<double, 4>&
 // traces that ray again from 0.
 template <class Tree>
 double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<double, 3>& o,
-                 const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize, bool lanes = false) {
+                 const std::array<std::array<double, 3>, 4>& corner, int64_t cellSize,
+                 bool lanes = false) {
   constexpr double kNone = std::numeric_limits<double>::infinity();
   if (tree.empty() || bounds.empty()) return kNone;
   using Ref = typename Tree::Ref;
   using V = std::array<double, 3>;
-  auto cross = [](const V& a, const V& b) { return V{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}; };
-  const V axisDir = {corner[0][0] + corner[1][0] + corner[2][0] + corner[3][0], corner[0][1] + corner[1][1] + corner[2][1] + corner[3][1],
+  auto cross = [](const V& a, const V& b) {
+    return V{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+  };
+  const V axisDir = {corner[0][0] + corner[1][0] + corner[2][0] + corner[3][0],
+                     corner[0][1] + corner[1][1] + corner[2][1] + corner[3][1],
                      corner[0][2] + corner[1][2] + corner[2][2] + corner[3][2]};
   std::array<V, 4> normal;
   for (int i = 0; i < 4; ++i) {
@@ -639,12 +692,14 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
   // 1e-16 of it.
   std::array<std::array<double, 8>, 4> offset;
   std::array<double, 4> margin;
-  const double extent = std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + 2 * double(gridSize) + 1;
+  const double extent =
+      std::max({std::abs(o[0]), std::abs(o[1]), std::abs(o[2])}) + 2 * double(gridSize) + 1;
   for (int i = 0; i < 4; ++i) {
     const V& n = normal[size_t(i)];
     for (int octant = 0; octant < 8; ++octant) {
       double sum = 0;
-      for (int a = 0; a < 3; ++a) sum += n[size_t(a)] * double((octant >> a & 1) + (n[size_t(a)] > 0 ? 1 : 0));
+      for (int a = 0; a < 3; ++a)
+        sum += n[size_t(a)] * double((octant >> a & 1) + (n[size_t(a)] > 0 ? 1 : 0));
       offset[size_t(i)][size_t(octant)] = sum;
     }
     margin[size_t(i)] = 1e-9 * (std::abs(n[0]) + std::abs(n[1]) + std::abs(n[2])) * extent;
@@ -652,12 +707,14 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
   const Pyramid pyramid{o, offset, margin};
   auto planeValue = [&](int i, const std::array<int64_t, 3>& q) {
     const V& n = normal[size_t(i)];
-    return n[0] * (double(q[0]) - o[0]) + n[1] * (double(q[1]) - o[1]) + n[2] * (double(q[2]) - o[2]);
+    return n[0] * (double(q[0]) - o[0]) + n[1] * (double(q[1]) - o[1]) +
+           n[2] * (double(q[2]) - o[2]);
   };
   // Squared distance from o to the cube [lo, lo + size).
   auto distanceSquared = [&](const std::array<int64_t, 3>& lo, int64_t size) {
     double sum = 0;
-    for (int a = 0; a < 3; ++a) sum = addGapSquared(sum, o[size_t(a)], double(lo[size_t(a)]), double(lo[size_t(a)] + size));
+    for (int a = 0; a < 3; ++a)
+      sum = addGapSquared(sum, o[size_t(a)], double(lo[size_t(a)]), double(lo[size_t(a)] + size));
     return sum;
   };
   struct Node {
@@ -672,7 +729,8 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
   size_t top = 0;
   const std::array<int64_t, 3> origin{0, 0, 0};
   for (int i = 0; i < 4; ++i)  // the root: its far corner is as octant 0's at twice the size
-    if (planeValue(i, origin) + double(gridSize) * offset[size_t(i)][0] < -margin[size_t(i)]) return kNone;
+    if (planeValue(i, origin) + double(gridSize) * offset[size_t(i)][0] < -margin[size_t(i)])
+      return kNone;
   stack[top++] = {tree.root(), 0, origin, distanceSquared(origin, gridSize)};
   double best = kNone;  // squared
   while (top > 0) {
@@ -684,8 +742,9 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
     for (int i = 0; i < 4; ++i) nodeValue[size_t(i)] = planeValue(i, node.corner);
     // The children inside the pyramid, and their distances.
     std::array<double, 8> distances;
-    const uint32_t inside = lanes ? childrenInPyramidInLanes(pyramid, nodeValue, node.corner, half, distances)
-                                  : childrenInPyramid(pyramid, nodeValue, node.corner, half, distances);
+    const uint32_t inside =
+        lanes ? childrenInPyramidInLanes(pyramid, nodeValue, node.corner, half, distances)
+              : childrenInPyramid(pyramid, nodeValue, node.corner, half, distances);
     std::array<Node, 8> children;
     int count = 0;
     for (uint32_t left = inside & mask; left != 0; left &= left - 1) {
@@ -698,12 +757,15 @@ double beamStart(const Tree& tree, const VoxelBox& bounds, const std::array<doub
         best = dist;
         continue;
       }
-      children[size_t(count++)] = {tree.child(node.level, node.ref, mask, octant), node.level + 1, c, dist};
+      children[size_t(count++)] = {tree.child(node.level, node.ref, mask, octant), node.level + 1,
+                                   c, dist};
     }
     // Farthest first onto the stack, so the nearest is taken next (an
     // insertion sort: at most eight).
     for (int i = 1; i < count; ++i)
-      for (int k = i; k > 0 && children[size_t(k - 1)].distanceSquared < children[size_t(k)].distanceSquared; --k)
+      for (int k = i;
+           k > 0 && children[size_t(k - 1)].distanceSquared < children[size_t(k)].distanceSquared;
+           --k)
         std::swap(children[size_t(k - 1)], children[size_t(k)]);
     for (int i = 0; i < count; ++i) stack[top++] = children[size_t(i)];
   }

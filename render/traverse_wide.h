@@ -48,20 +48,30 @@ template <class Tree>
 class WideWalk {
  public:
   static constexpr int kLanes = 4;
-  static constexpr int kGroups = 4;  // groups of lanes stepped in turns, so that one's loads overlap the others' work
+  static constexpr int kGroups =
+      4;  // groups of lanes stepped in turns, so that one's loads overlap the others' work
   static constexpr size_t kRaysInFlight = kLanes * kGroups;
 
   // The rays of a batch (no cone) into hits[i], exactly as traverseMany
   // gives them.
-  SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin, RayHit* hits) {
+  SVODAG_AVX2 static void run(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays,
+                              double tMax, double tMin, RayHit* hits) {
     WideWalk walk(tree, bounds, rays, tMax, tMin, hits);
     walk.loop();
   }
 
  private:
-  WideWalk(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin, RayHit* hits)
-      : tree_(tree), bounds_(bounds), rays_(rays), tMax_(tMax), tMin_(tMin), hits_(hits), shared_(sharedStart(tree, rays, tMin)),
-        timeLimit_(RayWalk<Tree>::timeLimit(tMax)), stepLimit_(int64_t(RayWalk<Tree>::stepLimit(tree.depth()))),
+  WideWalk(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax, double tMin,
+           RayHit* hits)
+      : tree_(tree),
+        bounds_(bounds),
+        rays_(rays),
+        tMax_(tMax),
+        tMin_(tMin),
+        hits_(hits),
+        shared_(sharedStart(tree, rays, tMin)),
+        timeLimit_(RayWalk<Tree>::timeLimit(tMax)),
+        stepLimit_(int64_t(RayWalk<Tree>::stepLimit(tree.depth()))),
         scalar_(scalarStack_) {}
 
   // The state of a group's four walks: loaded into vectors for each step
@@ -69,7 +79,8 @@ class WideWalk {
   // and on steps are the batch's, the same in every lane.)
   struct Lanes {
     alignas(32) int64_t c[3][kLanes];
-    alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes], axis[kLanes];
+    alignas(32) int64_t shift[kLanes], ref[kLanes], mask[kLanes], flip[kLanes], steps[kLanes],
+        axis[kLanes];
     alignas(32) int64_t starting[kLanes], skipped[kLanes], busy[kLanes], hit[kLanes];
     alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes];
     // For the slabs (whose mirrored origin is base): |d|, and -1 on the axes
@@ -92,10 +103,12 @@ class WideWalk {
   enum Kind : int64_t { kMisses = 0, kInLanes = 1, kAlone = 2 };
   struct Prepared {
     alignas(32) int64_t c[3][kLanes];
-    alignas(32) int64_t shift[kLanes], flip[kLanes], axis[kLanes], skipped[kLanes], shared[kLanes], kind[kLanes];
-    alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes], speed[3][kLanes], sign[3][kLanes];
+    alignas(32) int64_t shift[kLanes], flip[kLanes], axis[kLanes], skipped[kLanes], shared[kLanes],
+        kind[kLanes];
+    alignas(32) double t[kLanes], base[3][kLanes], scale[3][kLanes], speed[3][kLanes],
+        sign[3][kLanes];
     alignas(32) double slabMargin[kLanes], reach[kLanes];
-    size_t first = 0;      // the ray in lane 0
+    size_t first = 0;  // the ray in lane 0
     int count = 0, taken = 0;
   };
 
@@ -121,7 +134,8 @@ class WideWalk {
         hits_[i] = RayHit{};
         continue;
       }
-      const bool started = scalar_.start(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, tMin_, &shared_);
+      const bool started = scalar_.start(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_,
+                                         0, tMin_, &shared_);
       if (started) scalar_.run(tree_);
       hits_[i] = scalar_.retrace() ? fromTheOrigin(i) : scalar_.result();
     }
@@ -145,9 +159,11 @@ class WideWalk {
     alignas(32) double o[3][kLanes], d[3][kLanes];
     for (int k = 0; k < kLanes; ++k) {
       const size_t i = first + size_t(std::min(k, p.count - 1));  // spare lanes repeat the last ray
-      for (int a = 0; a < 3; ++a) o[a][k] = rays_.origin(i)[size_t(a)], d[a][k] = rays_.direction(i)[size_t(a)];
+      for (int a = 0; a < 3; ++a)
+        o[a][k] = rays_.origin(i)[size_t(a)], d[a][k] = rays_.direction(i)[size_t(a)];
     }
-    const __m256d zero = _mm256_setzero_pd(), unit = _mm256_set1_pd(1.0), grid = _mm256_set1_pd(double(gridSize));
+    const __m256d zero = _mm256_setzero_pd(), unit = _mm256_set1_pd(1.0),
+                  grid = _mm256_set1_pd(double(gridSize));
     const __m256d noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
     __m256d origin[3], direction[3], speed[3], mirrored[3], inverse[3], negative[3];
     __m256d lanesTake = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
@@ -155,10 +171,14 @@ class WideWalk {
       origin[a] = _mm256_load_pd(o[a]), direction[a] = _mm256_load_pd(d[a]);
       // Finite: x - x is 0 (infinity and NaN give NaN). Moving: |d| no
       // smaller than the least normal double.
-      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(_mm256_sub_pd(origin[a], origin[a]), zero, _CMP_EQ_OQ));
-      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(_mm256_sub_pd(direction[a], direction[a]), zero, _CMP_EQ_OQ));
+      lanesTake = _mm256_and_pd(
+          lanesTake, _mm256_cmp_pd(_mm256_sub_pd(origin[a], origin[a]), zero, _CMP_EQ_OQ));
+      lanesTake = _mm256_and_pd(
+          lanesTake, _mm256_cmp_pd(_mm256_sub_pd(direction[a], direction[a]), zero, _CMP_EQ_OQ));
       speed[a] = _mm256_and_pd(direction[a], noSign);
-      lanesTake = _mm256_and_pd(lanesTake, _mm256_cmp_pd(speed[a], _mm256_set1_pd(std::numeric_limits<double>::min()), _CMP_GE_OQ));
+      lanesTake = _mm256_and_pd(
+          lanesTake,
+          _mm256_cmp_pd(speed[a], _mm256_set1_pd(std::numeric_limits<double>::min()), _CMP_GE_OQ));
       negative[a] = _mm256_cmp_pd(direction[a], zero, _CMP_LT_OQ);
       mirrored[a] = _mm256_blendv_pd(origin[a], _mm256_sub_pd(grid, origin[a]), negative[a]);
       inverse[a] = _mm256_div_pd(unit, speed[a]);
@@ -168,9 +188,14 @@ class WideWalk {
     __m256d t = zero, tExit = _mm256_set1_pd(std::numeric_limits<double>::infinity());
     __m256i axis = _mm256_set1_epi64x(-1);
     for (int a = 0; a < 3; ++a) {
-      const __m256d lo = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.lo[a])), _mm256_set1_pd(double(gridSize - bounds_.hi[a])), negative[a]);
-      const __m256d hi = _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.hi[a])), _mm256_set1_pd(double(gridSize - bounds_.lo[a])), negative[a]);
-      const __m256d t0 = planeTime(lo, mirrored[a], inverse[a]), t1 = planeTime(hi, mirrored[a], inverse[a]);
+      const __m256d lo =
+          _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.lo[a])),
+                           _mm256_set1_pd(double(gridSize - bounds_.hi[a])), negative[a]);
+      const __m256d hi =
+          _mm256_blendv_pd(_mm256_set1_pd(double(bounds_.hi[a])),
+                           _mm256_set1_pd(double(gridSize - bounds_.lo[a])), negative[a]);
+      const __m256d t0 = planeTime(lo, mirrored[a], inverse[a]),
+                    t1 = planeTime(hi, mirrored[a], inverse[a]);
       const __m256d later = _mm256_cmp_pd(t0, t, _CMP_GT_OQ);
       t = _mm256_blendv_pd(t, t0, later);
       axis = pick(axis, _mm256_set1_epi64x(a), asInts(later));
@@ -179,8 +204,12 @@ class WideWalk {
     const __m256d skipped = _mm256_cmp_pd(_mm256_set1_pd(tMin_), t, _CMP_GT_OQ);
     t = _mm256_blendv_pd(t, _mm256_set1_pd(tMin_), skipped);
     axis = pick(axis, _mm256_set1_epi64x(-1), asInts(skipped));
-    const __m256d starts = _mm256_andnot_pd(_mm256_cmp_pd(t, _mm256_set1_pd(timeLimit_), _CMP_GT_OQ), _mm256_cmp_pd(t, tExit, _CMP_LE_OQ));
-    const __m256d farthest = _mm256_max_pd(_mm256_max_pd(_mm256_and_pd(origin[0], noSign), _mm256_and_pd(origin[1], noSign)), _mm256_and_pd(origin[2], noSign));
+    const __m256d starts =
+        _mm256_andnot_pd(_mm256_cmp_pd(t, _mm256_set1_pd(timeLimit_), _CMP_GT_OQ),
+                         _mm256_cmp_pd(t, tExit, _CMP_LE_OQ));
+    const __m256d farthest = _mm256_max_pd(
+        _mm256_max_pd(_mm256_and_pd(origin[0], noSign), _mm256_and_pd(origin[1], noSign)),
+        _mm256_and_pd(origin[2], noSign));
     const __m256d reach = _mm256_max_pd(_mm256_max_pd(speed[0], speed[1]), speed[2]);
     _mm256_store_pd(p.slabMargin, slabMargin(farthest, grid));
     _mm256_store_pd(p.reach, reach);
@@ -195,20 +224,28 @@ class WideWalk {
       __m256d inside = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
       for (int a = 0; a < 3; ++a) {
         const __m256d at = _mm256_add_pd(origin[a], _mm256_mul_pd(t, direction[a]));
-        inside = _mm256_and_pd(inside, _mm256_cmp_pd(at, _mm256_add_pd(_mm256_set1_pd(double(shared_.lo[a])), margin), _CMP_GE_OQ));
-        inside = _mm256_and_pd(inside, _mm256_cmp_pd(at, _mm256_sub_pd(_mm256_set1_pd(double(shared_.lo[a] + size)), margin), _CMP_LE_OQ));
+        inside = _mm256_and_pd(
+            inside, _mm256_cmp_pd(at, _mm256_add_pd(_mm256_set1_pd(double(shared_.lo[a])), margin),
+                                  _CMP_GE_OQ));
+        inside = _mm256_and_pd(
+            inside,
+            _mm256_cmp_pd(at, _mm256_sub_pd(_mm256_set1_pd(double(shared_.lo[a] + size)), margin),
+                          _CMP_LE_OQ));
       }
       inShared = asInts(inside);
       for (int a = 0; a < 3; ++a)
         c[a] = pick(_mm256_setzero_si256(),
-                    pick(_mm256_set1_epi64x(shared_.lo[a]), _mm256_set1_epi64x(gridSize - size - shared_.lo[a]), asInts(negative[a])), inShared);
+                    pick(_mm256_set1_epi64x(shared_.lo[a]),
+                         _mm256_set1_epi64x(gridSize - size - shared_.lo[a]), asInts(negative[a])),
+                    inShared);
       shift = pick(shift, _mm256_set1_epi64x(shared_.shift), inShared);
     }
     // RayWalk::pickChild, at the start: on a mid-plane, the upper half.
     const __m256i half = _mm256_sllv_epi64(_mm256_set1_epi64x(1), shift);
     for (int a = 0; a < 3; ++a) {
       const __m256d m = planeTime(toDouble(_mm256_add_epi64(c[a], half)), mirrored[a], inverse[a]);
-      const __m256d upper = _mm256_or_pd(_mm256_cmp_pd(m, t, _CMP_LT_OQ), _mm256_cmp_pd(m, t, _CMP_EQ_OQ));
+      const __m256d upper =
+          _mm256_or_pd(_mm256_cmp_pd(m, t, _CMP_LT_OQ), _mm256_cmp_pd(m, t, _CMP_EQ_OQ));
       c[a] = _mm256_add_epi64(c[a], _mm256_and_si256(half, asInts(upper)));
     }
     __m256i flip = _mm256_setzero_si256();
@@ -218,11 +255,15 @@ class WideWalk {
       _mm256_store_pd(p.scale[a], inverse[a]);
       _mm256_store_pd(p.speed[a], speed[a]);
       _mm256_store_pd(p.sign[a], _mm256_blendv_pd(unit, _mm256_set1_pd(-1.0), negative[a]));
-      flip = _mm256_or_si256(flip, _mm256_and_si256(asInts(negative[a]), _mm256_set1_epi64x(int64_t{1} << a)));
+      flip = _mm256_or_si256(
+          flip, _mm256_and_si256(asInts(negative[a]), _mm256_set1_epi64x(int64_t{1} << a)));
     }
-    storeI(p.shift, shift), storeI(p.flip, flip), storeI(p.axis, axis), storeI(p.skipped, asInts(skipped)), storeI(p.shared, inShared);
+    storeI(p.shift, shift), storeI(p.flip, flip), storeI(p.axis, axis),
+        storeI(p.skipped, asInts(skipped)), storeI(p.shared, inShared);
     _mm256_store_pd(p.t, t);
-    const __m256i kind = pick(_mm256_set1_epi64x(kAlone), _mm256_and_si256(asInts(starts), _mm256_set1_epi64x(kInLanes)), asInts(lanesTake));
+    const __m256i kind =
+        pick(_mm256_set1_epi64x(kAlone),
+             _mm256_and_si256(asInts(starts), _mm256_set1_epi64x(kInLanes)), asInts(lanesTake));
     storeI(p.kind, kind);
   }
 
@@ -264,19 +305,24 @@ class WideWalk {
 
   // Ray i traced again from t = 0: its hit came before the batch's start
   // (RayWalk::retrace).
-  RayHit fromTheOrigin(size_t i) const { return traverse(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, 0, false); }
+  RayHit fromTheOrigin(size_t i) const {
+    return traverse(tree_, bounds_, rays_.origin(i), rays_.direction(i), tMax_, 0, 0, false);
+  }
 
   // Lane `lane` with no ray, its state defined: the steps of the other
   // lanes compute (and throw away) a step of it too, and read its spare row.
   void park(int g, int lane) {
     Lanes& l = groups_[g].lanes;
-    for (int a = 0; a < 3; ++a) l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.speed[a][lane] = 0, l.sign[a][lane] = 0;
+    for (int a = 0; a < 3; ++a)
+      l.c[a][lane] = 0, l.base[a][lane] = 0, l.scale[a][lane] = 0, l.speed[a][lane] = 0,
+      l.sign[a][lane] = 0;
     l.slabMargin[lane] = l.reach[lane] = 0;
     l.shift[lane] = l.ref[lane] = l.mask[lane] = l.flip[lane] = l.steps[lane] = 0;
     l.axis[lane] = -1;
     l.starting[lane] = l.skipped[lane] = l.busy[lane] = l.hit[lane] = 0;
     l.t[lane] = 0;
-    groups_[g].stacks.ref[kSpareRow * kLanes + lane] = groups_[g].stacks.mask[kSpareRow * kLanes + lane] = 0;
+    groups_[g].stacks.ref[kSpareRow * kLanes + lane] =
+        groups_[g].stacks.mask[kSpareRow * kLanes + lane] = 0;
   }
 
   // Lane `lane` stopped: on a voxel (hit[lane]) or a miss.
@@ -291,8 +337,8 @@ class WideWalk {
         hits_[i] = fromTheOrigin(i);
         return;
       }
-      RayWalk<Tree>::recordHit(hit, {l.c[0][lane], l.c[1][lane], l.c[2][lane]}, 1, int(l.flip[lane]), axis, l.t[lane],
-                               int64_t{1} << tree_.depth());
+      RayWalk<Tree>::recordHit(hit, {l.c[0][lane], l.c[1][lane], l.c[2][lane]}, 1,
+                               int(l.flip[lane]), axis, l.t[lane], int64_t{1} << tree_.depth());
     }
     hits_[i] = hit;
   }
@@ -300,12 +346,14 @@ class WideWalk {
   // x as a double, for 0 <= x < 2^52 (exactly: x goes into the mantissa).
   SVODAG_AVX2 static __m256d toDouble(__m256i x) {
     const __m256i bits = _mm256_set1_epi64x(0x4330000000000000);  // 2^52
-    return _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(x, bits)), _mm256_set1_pd(4503599627370496.0));
+    return _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(x, bits)),
+                         _mm256_set1_pd(4503599627370496.0));
   }
   // The set bits of x < 256.
   SVODAG_AVX2 static __m256i bitCount8(__m256i x) {
     x = _mm256_sub_epi64(x, _mm256_and_si256(_mm256_srli_epi64(x, 1), _mm256_set1_epi64x(0x55)));
-    x = _mm256_add_epi64(_mm256_and_si256(x, _mm256_set1_epi64x(0x33)), _mm256_and_si256(_mm256_srli_epi64(x, 2), _mm256_set1_epi64x(0x33)));
+    x = _mm256_add_epi64(_mm256_and_si256(x, _mm256_set1_epi64x(0x33)),
+                         _mm256_and_si256(_mm256_srli_epi64(x, 2), _mm256_set1_epi64x(0x33)));
     return _mm256_and_si256(_mm256_add_epi64(x, _mm256_srli_epi64(x, 4)), _mm256_set1_epi64x(0x0f));
   }
   // nonZeroBytes() of each lane: a bit at 8k for each non-zero byte k,
@@ -314,16 +362,23 @@ class WideWalk {
   SVODAG_AVX2 static __m256i nonZeroBytes4(__m256i x) {
     __m256i t = _mm256_or_si256(x, _mm256_srli_epi64(x, 4));
     t = _mm256_or_si256(t, _mm256_srli_epi64(t, 2));
-    t = _mm256_and_si256(_mm256_or_si256(t, _mm256_srli_epi64(t, 1)), _mm256_set1_epi64x(0x0101010101010101));
+    t = _mm256_and_si256(_mm256_or_si256(t, _mm256_srli_epi64(t, 1)),
+                         _mm256_set1_epi64x(0x0101010101010101));
     t = _mm256_or_si256(t, _mm256_srli_epi64(t, 7));
     t = _mm256_or_si256(t, _mm256_srli_epi64(t, 14));
     t = _mm256_or_si256(t, _mm256_srli_epi64(t, 28));
     return _mm256_and_si256(t, _mm256_set1_epi64x(0xff));
   }
-  SVODAG_AVX2 static __m256i pick(__m256i ifNot, __m256i ifSo, __m256i where) { return _mm256_blendv_epi8(ifNot, ifSo, where); }
+  SVODAG_AVX2 static __m256i pick(__m256i ifNot, __m256i ifSo, __m256i where) {
+    return _mm256_blendv_epi8(ifNot, ifSo, where);
+  }
   SVODAG_AVX2 static __m256i asInts(__m256d x) { return _mm256_castpd_si256(x); }
-  SVODAG_AVX2 static __m256i loadI(const int64_t* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); }
-  SVODAG_AVX2 static void storeI(int64_t* p, __m256i v) { _mm256_store_si256(reinterpret_cast<__m256i*>(p), v); }
+  SVODAG_AVX2 static __m256i loadI(const int64_t* p) {
+    return _mm256_load_si256(reinterpret_cast<const __m256i*>(p));
+  }
+  SVODAG_AVX2 static void storeI(int64_t* p, __m256i v) {
+    _mm256_store_si256(reinterpret_cast<__m256i*>(p), v);
+  }
   // Lane k of v, taken out by register moves: a vector stored and read
   // back a lane at a time waits for the store.
   template <int k>
@@ -333,19 +388,21 @@ class WideWalk {
   // base[index] in each lane, by four loads: this processor family's gather
   // instruction is slower than they are.
   SVODAG_AVX2 static __m256i load4(const int64_t* base, __m256i index) {
-    return _mm256_setr_epi64x(base[laneOf<0>(index)], base[laneOf<1>(index)], base[laneOf<2>(index)], base[laneOf<3>(index)]);
+    return _mm256_setr_epi64x(base[laneOf<0>(index)], base[laneOf<1>(index)],
+                              base[laneOf<2>(index)], base[laneOf<3>(index)]);
   }
   // The child onto each lane's stack at `row`, its block (first and last
   // word) asked for.
-  SVODAG_AVX2 static void push(Stacks& stacks, __m256i row, __m256i ref, __m256i mask, const int64_t* entries, __m256i first, __m256i last) {
+  SVODAG_AVX2 static void push(Stacks& stacks, __m256i row, __m256i ref, __m256i mask,
+                               const int64_t* entries, __m256i first, __m256i last) {
     pushLane<0>(stacks, row, ref, mask, entries, first, last);
     pushLane<1>(stacks, row, ref, mask, entries, first, last);
     pushLane<2>(stacks, row, ref, mask, entries, first, last);
     pushLane<3>(stacks, row, ref, mask, entries, first, last);
   }
   template <int k>
-  SVODAG_AVX2 static void pushLane(Stacks& stacks, __m256i row, __m256i ref, __m256i mask, const int64_t* entries, __m256i first,
-                                   __m256i last) {
+  SVODAG_AVX2 static void pushLane(Stacks& stacks, __m256i row, __m256i ref, __m256i mask,
+                                   const int64_t* entries, __m256i first, __m256i last) {
     const int64_t r = laneOf<k>(row);
     stacks.ref[r * kLanes + k] = laneOf<k>(ref);
     stacks.mask[r * kLanes + k] = laneOf<k>(mask);
@@ -363,44 +420,69 @@ class WideWalk {
     __m256i passBy, advance;
     __m256d from;
   };
-  SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, const __m256d (&base)[3], __m256i slabBits, __m256i slabbed, const __m256d (&middle)[3],
-                                        __m256i half, __m256d t, __m256d tNext) {
+  SVODAG_AVX2 static SlabStep slabEntry(const Lanes& l, const __m256d (&base)[3], __m256i slabBits,
+                                        __m256i slabbed, const __m256d (&middle)[3], __m256i half,
+                                        __m256d t, __m256d tNext) {
     const __m256i sixBits = _mm256_set1_epi64x(63);
-    const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0), overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
-    const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5), noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+    const __m256d thirtyOne = _mm256_set1_pd(31.0), overThirtyOne = _mm256_set1_pd(1.0 / 31.0),
+                  overSixtyThree = _mm256_set1_pd(1.0 / 63.0);
+    const __m256d unit = _mm256_set1_pd(1.0), halfUnit = _mm256_set1_pd(0.5),
+                  noSign = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
     const __m256d zeroD = _mm256_setzero_pd();
-    const __m256d ca = _mm256_min_pd(_mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, sixBits)), thirtyOne), overThirtyOne), unit);
+    const __m256d ca = _mm256_min_pd(
+        _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(slabBits, sixBits)), thirtyOne),
+                      overThirtyOne),
+        unit);
     const __m256d cb = _mm256_min_pd(
-        _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), sixBits)), thirtyOne), overThirtyOne), unit);
-    const __m256d normal[3] = {_mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit), _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
-                               _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
-    const __m256d least = _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
-    const __m256d slabLo = _mm256_add_pd(least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), sixBits)), overSixtyThree));
-    const __m256d slabHi =
-        _mm256_sub_pd(_mm256_add_pd(least, unit), _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), sixBits)), overSixtyThree));
+        _mm256_mul_pd(
+            _mm256_sub_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 6), sixBits)),
+                          thirtyOne),
+            overThirtyOne),
+        unit);
+    const __m256d normal[3] = {
+        _mm256_mul_pd(_mm256_add_pd(ca, cb), halfUnit),
+        _mm256_mul_pd(_mm256_sub_pd(ca, cb), halfUnit),
+        _mm256_sub_pd(unit, _mm256_max_pd(_mm256_and_pd(ca, noSign), _mm256_and_pd(cb, noSign)))};
+    const __m256d least =
+        _mm256_add_pd(_mm256_min_pd(normal[0], zeroD), _mm256_min_pd(normal[1], zeroD));
+    const __m256d slabLo = _mm256_add_pd(
+        least, _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 12), sixBits)),
+                             overSixtyThree));
+    const __m256d slabHi = _mm256_sub_pd(
+        _mm256_add_pd(least, unit),
+        _mm256_mul_pd(toDouble(_mm256_and_si256(_mm256_srli_epi64(slabBits, 18), sixBits)),
+                      overSixtyThree));
     __m256d along = zeroD, rate = zeroD;
     for (int a = 0; a < 3; ++a) {
       const __m256d n = _mm256_mul_pd(normal[a], _mm256_load_pd(l.sign[a]));
       along = _mm256_add_pd(along, _mm256_mul_pd(n, _mm256_sub_pd(base[a], middle[a])));
       rate = _mm256_add_pd(rate, _mm256_mul_pd(n, _mm256_load_pd(l.speed[a])));
     }
-    const __m256d lift = _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
-    const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)), atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
+    const __m256d lift =
+        _mm256_mul_pd(_mm256_add_pd(_mm256_add_pd(normal[0], normal[1]), normal[2]), halfUnit);
+    const __m256d atEntry = _mm256_add_pd(along, _mm256_mul_pd(t, rate)),
+                  atExit = _mm256_add_pd(along, _mm256_mul_pd(tNext, rate));
     const __m256d width = toDouble(half);
-    const __m256d margin =
-        _mm256_add_pd(_mm256_load_pd(l.slabMargin), _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
+    const __m256d margin = _mm256_add_pd(
+        _mm256_load_pd(l.slabMargin),
+        _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(1e-9), tNext), _mm256_load_pd(l.reach)));
     const __m256d lo = _mm256_sub_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabLo, lift)), margin);
     const __m256d hi = _mm256_add_pd(_mm256_mul_pd(width, _mm256_sub_pd(slabHi, lift)), margin);
-    const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ), entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
-    const __m256d misses = _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
-                                        _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
-    const __m256d ahead =
-        _mm256_mul_pd(_mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate), _mm256_set1_pd(1 - 1e-9));
-    const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove), _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
+    const __m256d entryBelow = _mm256_cmp_pd(atEntry, lo, _CMP_LT_OQ),
+                  entryAbove = _mm256_cmp_pd(atEntry, hi, _CMP_GT_OQ);
+    const __m256d misses =
+        _mm256_or_pd(_mm256_and_pd(entryBelow, _mm256_cmp_pd(atExit, lo, _CMP_LT_OQ)),
+                     _mm256_and_pd(entryAbove, _mm256_cmp_pd(atExit, hi, _CMP_GT_OQ)));
+    const __m256d ahead = _mm256_mul_pd(
+        _mm256_div_pd(_mm256_sub_pd(_mm256_blendv_pd(hi, lo, entryBelow), atEntry), rate),
+        _mm256_set1_pd(1 - 1e-9));
+    const __m256d meets = _mm256_and_pd(_mm256_or_pd(entryBelow, entryAbove),
+                                        _mm256_cmp_pd(ahead, zeroD, _CMP_GT_OQ));
     SlabStep step;
     step.from = _mm256_blendv_pd(t, _mm256_min_pd(_mm256_add_pd(t, ahead), tNext), meets);
     step.passBy = _mm256_and_si256(slabbed, asInts(misses));
-    step.advance = _mm256_andnot_si256(step.passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(step.from, t, _CMP_GT_OQ))));
+    step.advance = _mm256_andnot_si256(
+        step.passBy, _mm256_and_si256(slabbed, asInts(_mm256_cmp_pd(step.from, t, _CMP_GT_OQ))));
     return step;
   }
 
@@ -422,31 +504,39 @@ class WideWalk {
     bool idle = true;
     for (int lane = 0; lane < kLanes; ++lane) idle = idle && !busyFlags[lane];
     if (idle) return false;
-    const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi64x(1), two = _mm256_set1_epi64x(2);
+    const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi64x(1),
+                  two = _mm256_set1_epi64x(2);
     const __m256i all = _mm256_set1_epi64x(-1), low8 = _mm256_set1_epi64x(0xff);
-    const __m256i laneIndex = _mm256_setr_epi64x(0, 1, 2, 3), spareRow = _mm256_set1_epi64x(kSpareRow);
+    const __m256i laneIndex = _mm256_setr_epi64x(0, 1, 2, 3),
+                  spareRow = _mm256_set1_epi64x(kSpareRow);
     const __m128i depth = _mm_cvtsi32_si128(tree_.depth());
     const auto* entries = reinterpret_cast<const int64_t*>(tree_.entries());
     const int64_t* stackRefs = stacks.ref;
     const int64_t* stackMasks = stacks.mask;
     __m256i c[3] = {loadI(l.c[0]), loadI(l.c[1]), loadI(l.c[2])};
-    __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask), steps = loadI(l.steps), axis = loadI(l.axis);
+    __m256i shift = loadI(l.shift), ref = loadI(l.ref), mask = loadI(l.mask),
+            steps = loadI(l.steps), axis = loadI(l.axis);
     __m256i starting = loadI(l.starting);
-    const __m256i flip = loadI(l.flip), maxSteps = _mm256_set1_epi64x(stepLimit_), busy = loadI(l.busy);
+    const __m256i flip = loadI(l.flip), maxSteps = _mm256_set1_epi64x(stepLimit_),
+                  busy = loadI(l.busy);
     __m256d t = _mm256_load_pd(l.t);
     const __m256d tMax = _mm256_set1_pd(timeLimit_);
-    const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]), _mm256_load_pd(l.base[2])};
-    const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]), _mm256_load_pd(l.scale[2])};
+    const __m256d base[3] = {_mm256_load_pd(l.base[0]), _mm256_load_pd(l.base[1]),
+                             _mm256_load_pd(l.base[2])};
+    const __m256d scale[3] = {_mm256_load_pd(l.scale[0]), _mm256_load_pd(l.scale[1]),
+                              _mm256_load_pd(l.scale[2])};
     // As RayWalk::step, in every lane at once.
     const __m256i over = _mm256_andnot_si256(_mm256_cmpgt_epi64(maxSteps, steps), all);
     const __m256i live = _mm256_andnot_si256(over, busy);
     steps = _mm256_add_epi64(steps, _mm256_and_si256(live, one));
     const __m256i low = _mm256_or_si256(
-        _mm256_or_si256(_mm256_and_si256(_mm256_srlv_epi64(c[0], shift), one),
-                        _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[1], shift), one), 1)),
+        _mm256_or_si256(
+            _mm256_and_si256(_mm256_srlv_epi64(c[0], shift), one),
+            _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[1], shift), one), 1)),
         _mm256_slli_epi64(_mm256_and_si256(_mm256_srlv_epi64(c[2], shift), one), 2));
     const __m256i bit = _mm256_xor_si256(low, flip);
-    const __m256i present = _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_srlv_epi64(mask, bit), one), one);
+    const __m256i present =
+        _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_srlv_epi64(mask, bit), one), one);
     const __m256i atVoxel = _mm256_cmpeq_epi64(shift, zero);
     const __m256i half = _mm256_sllv_epi64(one, shift);
     const __m256i hitNow = _mm256_and_si256(_mm256_and_si256(present, atVoxel), live);
@@ -456,19 +546,27 @@ class WideWalk {
     // Into the child: read from the blocks above the bricks, else a
     // byte of the brick.
     const __m256i interior = _mm256_cmpgt_epi64(shift, one);
-    const __m256i below = bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
+    const __m256i below =
+        bitCount8(_mm256_and_si256(mask, _mm256_sub_epi64(_mm256_sllv_epi64(one, bit), one)));
     const __m256i blockBits = _mm256_set1_epi64x(int64_t(Tree::kBlockBits));
-    const __m256i index = _mm256_add_epi64(_mm256_and_si256(_mm256_srli_epi64(ref, Tree::kBlockShift), blockBits), below);
-    const __m256i entry = load4(entries, pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
-    const __m256i child = pick(_mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
-    const __m256i childMask = pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
+    const __m256i index = _mm256_add_epi64(
+        _mm256_and_si256(_mm256_srli_epi64(ref, Tree::kBlockShift), blockBits), below);
+    const __m256i entry = load4(
+        entries,
+        pick(zero, index, _mm256_and_si256(down, interior)));  // lanes that read none read word 0
+    const __m256i child = pick(
+        _mm256_and_si256(_mm256_srlv_epi64(ref, _mm256_slli_epi64(bit, 3)), low8), entry, interior);
+    const __m256i childMask =
+        pick(_mm256_and_si256(child, low8), nonZeroBytes4(child), _mm256_cmpeq_epi64(shift, two));
     // The cube's mid-planes (for going down into it, and the centre for its
     // slab) and exit planes (for going past it, and for its slab).
     const __m256i halfDown = _mm256_srli_epi64(half, 1);
     __m256d middle[3];
     for (int a = 0; a < 3; ++a) middle[a] = toDouble(_mm256_add_epi64(c[a], halfDown));
     __m256d e[3];
-    for (int a = 0; a < 3; ++a) e[a] = _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
+    for (int a = 0; a < 3; ++a)
+      e[a] =
+          _mm256_mul_pd(_mm256_sub_pd(toDouble(_mm256_add_epi64(c[a], half)), base[a]), scale[a]);
     const __m256d tNearXY = _mm256_min_pd(e[1], e[0]);  // e1 < e0 ? e1 : e0
     const __m256d tNext = _mm256_min_pd(e[2], tNearXY);
 
@@ -477,20 +575,24 @@ class WideWalk {
     // it go down and on from there.
     const __m256i slabBits = _mm256_srli_epi64(child, Tree::kSlabShift);
     const __m256i slabbed = _mm256_andnot_si256(
-        _mm256_cmpeq_epi64(slabBits, zero), _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, _mm256_set1_epi64x(kLeastSlabShift - 1))));
+        _mm256_cmpeq_epi64(slabBits, zero),
+        _mm256_and_si256(down, _mm256_cmpgt_epi64(shift, _mm256_set1_epi64x(kLeastSlabShift - 1))));
     SlabStep slab{zero, zero, t};
-    if (!_mm256_testz_si256(slabbed, slabbed)) slab = slabEntry(l, base, slabBits, slabbed, middle, half, t, tNext);
+    if (!_mm256_testz_si256(slabbed, slabbed))
+      slab = slabEntry(l, base, slabBits, slabbed, middle, half, t, tNext);
     const __m256i passBy = slab.passBy, advance = slab.advance;
     const __m256d from = slab.from;
-    const __m256i goesDown = _mm256_andnot_si256(passBy, down), goesPast = _mm256_or_si256(pass, passBy);
+    const __m256i goesDown = _mm256_andnot_si256(passBy, down),
+                  goesPast = _mm256_or_si256(pass, passBy);
     const __m256d tDown = _mm256_blendv_pd(t, from, _mm256_castsi256_pd(advance));
 
     const __m256i shiftDown = _mm256_sub_epi64(shift, one);
     __m256i cDown[3];
     for (int a = 0; a < 3; ++a) {
       const __m256d m = _mm256_mul_pd(_mm256_sub_pd(middle[a], base[a]), scale[a]);
-      const __m256i passed = _mm256_or_si256(asInts(_mm256_cmp_pd(m, tDown, _CMP_LT_OQ)),
-                                             _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, tDown, _CMP_EQ_OQ))));
+      const __m256i passed =
+          _mm256_or_si256(asInts(_mm256_cmp_pd(m, tDown, _CMP_LT_OQ)),
+                          _mm256_and_si256(starting, asInts(_mm256_cmp_pd(m, tDown, _CMP_EQ_OQ))));
       cDown[a] = _mm256_add_epi64(c[a], _mm256_and_si256(halfDown, passed));
     }
     {
@@ -498,9 +600,12 @@ class WideWalk {
       // row), and its block asked for: its first and last entries, as
       // a block of up to eight words may straddle two cache lines.
       const __m256i readsBlock = _mm256_and_si256(goesDown, _mm256_cmpgt_epi64(shift, two));
-      const __m256i block = pick(zero, _mm256_and_si256(_mm256_srli_epi64(child, Tree::kBlockShift), blockBits), readsBlock);
+      const __m256i block =
+          pick(zero, _mm256_and_si256(_mm256_srli_epi64(child, Tree::kBlockShift), blockBits),
+               readsBlock);
       push(stacks, pick(spareRow, shiftDown, goesDown), child, childMask, entries, block,
-           _mm256_add_epi64(block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
+           _mm256_add_epi64(
+               block, _mm256_and_si256(_mm256_sub_epi64(bitCount8(childMask), one), readsBlock)));
     }
 
     // Past the empty cube (or the cube whose voxels the ray passes by).
@@ -508,33 +613,45 @@ class WideWalk {
     const __m256i onZ = asInts(_mm256_cmp_pd(e[2], tNearXY, _CMP_LT_OQ));
     const __m256i onY = _mm256_andnot_si256(onZ, asInts(_mm256_cmp_pd(e[1], e[0], _CMP_LT_OQ)));
     const __m256i onX = _mm256_xor_si256(_mm256_or_si256(onZ, onY), all);
-    const __m256i n[3] = {_mm256_add_epi64(c[0], _mm256_and_si256(half, onX)), _mm256_add_epi64(c[1], _mm256_and_si256(half, onY)),
+    const __m256i n[3] = {_mm256_add_epi64(c[0], _mm256_and_si256(half, onX)),
+                          _mm256_add_epi64(c[1], _mm256_and_si256(half, onY)),
                           _mm256_add_epi64(c[2], _mm256_and_si256(half, onZ))};
     const __m256i outside = _mm256_xor_si256(
-        _mm256_cmpeq_epi64(_mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero), all);
+        _mm256_cmpeq_epi64(
+            _mm256_srl_epi64(_mm256_or_si256(_mm256_or_si256(n[0], n[1]), n[2]), depth), zero),
+        all);
     const __m256i ended = _mm256_or_si256(beyond, outside);
     const __m256i passOn = _mm256_andnot_si256(ended, goesPast);
-    const __m256i differ = _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
-                                           _mm256_xor_si256(c[2], n[2]));
+    const __m256i differ =
+        _mm256_or_si256(_mm256_or_si256(_mm256_xor_si256(c[0], n[0]), _mm256_xor_si256(c[1], n[1])),
+                        _mm256_xor_si256(c[2], n[2]));
     // The highest bit that differs: the exponent of its double.
-    const __m256i up = _mm256_sub_epi64(_mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
+    const __m256i up = _mm256_sub_epi64(
+        _mm256_srli_epi64(_mm256_castpd_si256(toDouble(differ)), 52), _mm256_set1_epi64x(1023));
     const __m256i align = _mm256_sub_epi64(zero, _mm256_sllv_epi64(one, up));
     const __m256i row = _mm256_add_epi64(_mm256_slli_epi64(up, 2), laneIndex);
-    const __m256i at = pick(_mm256_add_epi64(_mm256_set1_epi64x(kLanes * kSpareRow), laneIndex), row, passOn);
+    const __m256i at =
+        pick(_mm256_add_epi64(_mm256_set1_epi64x(kLanes * kSpareRow), laneIndex), row, passOn);
     const __m256i refUp = load4(stackRefs, at), maskUp = load4(stackMasks, at);
 
     // Each lane keeps the step its bit asked for.
-    for (int a = 0; a < 3; ++a) c[a] = pick(pick(c[a], cDown[a], goesDown), _mm256_and_si256(n[a], align), passOn);
+    for (int a = 0; a < 3; ++a)
+      c[a] = pick(pick(c[a], cDown[a], goesDown), _mm256_and_si256(n[a], align), passOn);
     shift = pick(pick(shift, shiftDown, goesDown), up, passOn);
     ref = pick(pick(ref, child, goesDown), refUp, passOn);
     mask = pick(pick(mask, childMask, goesDown), maskUp, passOn);
-    t = _mm256_blendv_pd(tDown, _mm256_max_pd(tNext, t), _mm256_castsi256_pd(passOn));  // std::max(t, tNext), or where the slab sends it
-    axis = pick(pick(axis, all, advance), _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
+    t = _mm256_blendv_pd(
+        tDown, _mm256_max_pd(tNext, t),
+        _mm256_castsi256_pd(passOn));  // std::max(t, tNext), or where the slab sends it
+    axis = pick(pick(axis, all, advance),
+                _mm256_or_si256(_mm256_and_si256(onY, one), _mm256_and_si256(onZ, two)), passOn);
     starting = _mm256_andnot_si256(passOn, starting);
     const __m256i skipped = _mm256_or_si256(loadI(l.skipped), advance);
-    const __m256i stopped = _mm256_or_si256(_mm256_or_si256(hitNow, _mm256_and_si256(goesPast, ended)), _mm256_and_si256(over, busy));
+    const __m256i stopped = _mm256_or_si256(
+        _mm256_or_si256(hitNow, _mm256_and_si256(goesPast, ended)), _mm256_and_si256(over, busy));
     for (int a = 0; a < 3; ++a) storeI(l.c[a], c[a]);
-    storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps), storeI(l.axis, axis);
+    storeI(l.shift, shift), storeI(l.ref, ref), storeI(l.mask, mask), storeI(l.steps, steps),
+        storeI(l.axis, axis);
     storeI(l.starting, starting), storeI(l.hit, hitNow), storeI(l.skipped, skipped);
     _mm256_store_pd(l.t, t);
     if (_mm256_testz_si256(stopped, stopped)) return true;
@@ -551,7 +668,7 @@ class WideWalk {
   double tMax_, tMin_;
   RayHit* hits_;
   typename RayWalk<Tree>::SharedStart shared_;
-  double timeLimit_;   // every ray's, as RayWalk::start sets it
+  double timeLimit_;  // every ray's, as RayWalk::start sets it
   int64_t stepLimit_;
   typename RayWalk<Tree>::Stack scalarStack_;
   RayWalk<Tree> scalar_;

@@ -42,7 +42,8 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
   info.checksum = hex64(c.headerChecksum);
   nlohmann::json metadata = nlohmann::json::parse(c.metadataJson, nullptr, false);
   if (metadata.is_discarded()) metadata = nullptr;
-  info.sourceJson = metadata.is_object() && metadata.contains("sources") ? metadata["sources"].dump() : "null";
+  info.sourceJson =
+      metadata.is_object() && metadata.contains("sources") ? metadata["sources"].dump() : "null";
   // Where each level lies in the file, so a client can fetch the header and
   // the coarse levels first with Range requests.
   const uint8_t* base = file.bytes().data();
@@ -65,10 +66,11 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
       {"id", id},
       {"bytes", info.bytes},
       {"checksum", info.checksum},
-      {"header", {{"depth", c.dag.depth},
-                  {"voxels", c.voxelCount},
-                  {"origin", c.transform.origin},
-                  {"voxel_size", c.transform.voxelSize}}},
+      {"header",
+       {{"depth", c.dag.depth},
+        {"voxels", c.voxelCount},
+        {"origin", c.transform.origin},
+        {"voxel_size", c.transform.voxelSize}}},
       {"levels", levels},
       {"metadata", metadata},
   };
@@ -79,7 +81,8 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
 }  // namespace
 
 FileIdentity FileIdentity::of(const struct stat& st) {
-  return {uint64_t(st.st_dev), uint64_t(st.st_ino), uint64_t(st.st_size), nanoseconds(st.st_mtim), nanoseconds(st.st_ctim)};
+  return {uint64_t(st.st_dev), uint64_t(st.st_ino), uint64_t(st.st_size), nanoseconds(st.st_mtim),
+          nanoseconds(st.st_ctim)};
 }
 
 OpenFile::~OpenFile() {
@@ -88,7 +91,8 @@ OpenFile::~OpenFile() {
 
 Catalog::Catalog(std::string root) : root_(std::move(root)) {
   rootFd_ = ::open(root_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (rootFd_ < 0) throw Error(ErrorKind::Io, root_ + ": cannot open the root: " + std::strerror(errno));
+  if (rootFd_ < 0)
+    throw Error(ErrorKind::Io, root_ + ": cannot open the root: " + std::strerror(errno));
 }
 
 Catalog::~Catalog() { ::close(rootFd_); }
@@ -158,7 +162,8 @@ std::vector<DagInfo> Catalog::list() {
     while (const dirent* entry = ::readdir(dir)) {
       const std::string name = entry->d_name;
       const size_t n = std::char_traits<char>::length(kExtension);
-      if (name.size() > n && name.compare(name.size() - n, n, kExtension) == 0) ids.push_back(name.substr(0, name.size() - n));
+      if (name.size() > n && name.compare(name.size() - n, n, kExtension) == 0)
+        ids.push_back(name.substr(0, name.size() - n));
     }
     ::closedir(dir);
   } else if (listing >= 0) {

@@ -51,9 +51,9 @@ struct DagInfo {
   uint64_t voxels = 0;
   int64_t mtimeNs = 0;
   FileIdentity identity;
-  std::string checksum;  // the header checksum (covers every section), 16 hex digits: the ETag
+  std::string checksum;    // the header checksum (covers every section), 16 hex digits: the ETag
   std::string sourceJson;  // the "sources" of the file's metadata, as JSON ("null" if none)
-  std::string metaJson;    // header, level table with byte offsets, metadata: GET /v1/dags/{id}/meta
+  std::string metaJson;  // header, level table with byte offsets, metadata: GET /v1/dags/{id}/meta
   std::shared_ptr<const OpenFile> file;  // this request's descriptor of the validated file
 };
 

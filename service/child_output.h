@@ -10,6 +10,7 @@ namespace svodag {
 // Reads `fd` until the child closes it, handing each chunk to `use`. Past
 // `timeLimitSeconds` (0: no limit) the child `pid` is killed with SIGKILL and
 // the pipe is read to its end. Returns whether the child was killed for time.
-bool readChildOutput(int fd, pid_t pid, int timeLimitSeconds, const std::function<void(const char* data, size_t size)>& use);
+bool readChildOutput(int fd, pid_t pid, int timeLimitSeconds,
+                     const std::function<void(const char* data, size_t size)>& use);
 
 }  // namespace svodag

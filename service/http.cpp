@@ -18,8 +18,9 @@ std::string_view trim(std::string_view s) {
 }
 
 bool equalsIgnoringCase(std::string_view a, std::string_view b) {
-  return a.size() == b.size() &&
-         std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) { return std::tolower((unsigned char)x) == std::tolower((unsigned char)y); });
+  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
+           return std::tolower((unsigned char)x) == std::tolower((unsigned char)y);
+         });
 }
 
 // The comma-separated elements of a list field, trimmed; empty ones dropped
@@ -42,7 +43,8 @@ std::optional<uint64_t> digits(std::string_view s) {
   for (const char c : s) {
     if (c < '0' || c > '9') return std::nullopt;
     const uint64_t d = uint64_t(c - '0');
-    v = v > (std::numeric_limits<uint64_t>::max() - d) / 10 ? std::numeric_limits<uint64_t>::max() : v * 10 + d;
+    v = v > (std::numeric_limits<uint64_t>::max() - d) / 10 ? std::numeric_limits<uint64_t>::max()
+                                                            : v * 10 + d;
   }
   return v;
 }
@@ -76,7 +78,8 @@ std::optional<std::vector<EntityTag>> entityTags(std::string_view field) {
 // where libmicrohttpd would keep "Content-Length " as some other field.
 bool isToken(std::string_view s) {
   return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) {
-    return std::isalnum((unsigned char)c) || std::string_view("!#$%&'*+-.^_`|~").find(c) != std::string_view::npos;
+    return std::isalnum((unsigned char)c) ||
+           std::string_view("!#$%&'*+-.^_`|~").find(c) != std::string_view::npos;
   });
 }
 
@@ -87,7 +90,8 @@ std::string shown(std::string_view value) {
 
 }  // namespace
 
-std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size, std::string& why) {
+std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size,
+                                                  std::string& why) {
   if (header.substr(0, 6) != "bytes=") return why = "Range must be bytes=...", std::nullopt;
   const std::vector<std::string_view> parts = listElements(header.substr(6));
   if (parts.empty()) return why = "Range names no range", std::nullopt;
@@ -105,22 +109,28 @@ std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint6
       continue;
     }
     const auto first = digits(a);
-    const auto last = b.empty() ? std::optional<uint64_t>(std::numeric_limits<uint64_t>::max()) : digits(b);
+    const auto last =
+        b.empty() ? std::optional<uint64_t>(std::numeric_limits<uint64_t>::max()) : digits(b);
     if (!first || !last) return malformed();
-    if (*last < *first) return why = "range " + shown(part) + " ends before it starts", std::nullopt;
+    if (*last < *first)
+      return why = "range " + shown(part) + " ends before it starts", std::nullopt;
     if (*first < size) out.push_back({*first, std::min(*last, size - 1)});
   }
   // Overlapping or touching ranges are sent once (RFC 9110 allows it): a
   // request cannot ask for more bytes than the file has.
   std::vector<ByteRange> sorted = out;
-  std::sort(sorted.begin(), sorted.end(), [](const ByteRange& x, const ByteRange& y) { return x.first < y.first; });
+  std::sort(sorted.begin(), sorted.end(),
+            [](const ByteRange& x, const ByteRange& y) { return x.first < y.first; });
   bool overlap = false;
-  for (size_t i = 1; i < sorted.size(); ++i) overlap = overlap || sorted[i].first <= sorted[i - 1].last + 1;
+  for (size_t i = 1; i < sorted.size(); ++i)
+    overlap = overlap || sorted[i].first <= sorted[i - 1].last + 1;
   if (!overlap) return out;
   std::vector<ByteRange> merged;
   for (const ByteRange& r : sorted) {
-    if (!merged.empty() && r.first <= merged.back().last + 1) merged.back().last = std::max(merged.back().last, r.last);
-    else merged.push_back(r);
+    if (!merged.empty() && r.first <= merged.back().last + 1)
+      merged.back().last = std::max(merged.back().last, r.last);
+    else
+      merged.push_back(r);
   }
   return merged;
 }
@@ -130,23 +140,28 @@ bool otherRangeUnit(std::string_view header) {
 }
 
 std::string contentRange(const ByteRange& range, uint64_t size) {
-  return "bytes " + std::to_string(range.first) + "-" + std::to_string(range.last) + "/" + std::to_string(size);
+  return "bytes " + std::to_string(range.first) + "-" + std::to_string(range.last) + "/" +
+         std::to_string(size);
 }
 
 std::string unsatisfiedRange(uint64_t size) { return "bytes */" + std::to_string(size); }
 
-MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size, std::string_view boundary) {
+MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size,
+                                  std::string_view boundary) {
   // RFC 2046 §5.1.1: bchars, 1..70 of them, the last not a space.
   const bool valid = !boundary.empty() && boundary.size() <= 70 && boundary.back() != ' ' &&
                      std::all_of(boundary.begin(), boundary.end(), [](char c) {
-                       return std::isalnum((unsigned char)c) || std::string_view("'()+_,-./:=? ").find(c) != std::string_view::npos;
+                       return std::isalnum((unsigned char)c) ||
+                              std::string_view("'()+_,-./:=? ").find(c) != std::string_view::npos;
                      });
   if (!valid) throw std::invalid_argument("not a multipart boundary: " + shown(boundary));
   MultipartBody body;
   body.contentType = "multipart/byteranges; boundary=" + std::string(boundary);
   const std::string delimiter = "\r\n--" + std::string(boundary);
   for (const ByteRange& r : ranges) {
-    body.parts.push_back({delimiter + "\r\nContent-Type: application/octet-stream\r\nContent-Range: " + contentRange(r, size) + "\r\n\r\n"});
+    body.parts.push_back({delimiter +
+                          "\r\nContent-Type: application/octet-stream\r\nContent-Range: " +
+                          contentRange(r, size) + "\r\n\r\n"});
     body.parts.push_back({"", r.first, r.last - r.first + 1});
   }
   body.parts.push_back({delimiter + "--\r\n"});
@@ -178,14 +193,16 @@ constexpr int64_t kFirstDate = -62135596800, kLastDate = 253402300799;
 
 std::string formatHttpDate(int64_t unixSeconds) {
   static constexpr const char* kDays[] = {"Sun", "Mon", "Tue", "Wed", "Thu", "Fri", "Sat"};
-  static constexpr const char* kMonths[] = {"Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"};
+  static constexpr const char* kMonths[] = {"Jan", "Feb", "Mar", "Apr", "May", "Jun",
+                                            "Jul", "Aug", "Sep", "Oct", "Nov", "Dec"};
   const time_t t = time_t(std::clamp(unixSeconds, kFirstDate, kLastDate));
   struct tm tm;
   gmtime_r(&t, &tm);
   // Not strftime: its %Y drops the leading zeros of years before 1000.
   char text[64];
-  std::snprintf(text, sizeof text, "%s, %02d %s %04d %02d:%02d:%02d GMT", kDays[tm.tm_wday], tm.tm_mday, kMonths[tm.tm_mon],
-                tm.tm_year + 1900, tm.tm_hour, tm.tm_min, tm.tm_sec);
+  std::snprintf(text, sizeof text, "%s, %02d %s %04d %02d:%02d:%02d GMT", kDays[tm.tm_wday],
+                tm.tm_mday, kMonths[tm.tm_mon], tm.tm_year + 1900, tm.tm_hour, tm.tm_min,
+                tm.tm_sec);
   return text;
 }
 
@@ -209,8 +226,9 @@ std::optional<int64_t> parseHttpDate(std::string_view text) {
     struct tm normal = tm;
     const time_t t = timegm(&normal);
     struct tm back;
-    if (!gmtime_r(&t, &back) || back.tm_year != tm.tm_year || back.tm_mon != tm.tm_mon || back.tm_mday != tm.tm_mday ||
-        back.tm_hour != tm.tm_hour || back.tm_min != tm.tm_min || back.tm_sec != tm.tm_sec)
+    if (!gmtime_r(&t, &back) || back.tm_year != tm.tm_year || back.tm_mon != tm.tm_mon ||
+        back.tm_mday != tm.tm_mday || back.tm_hour != tm.tm_hour || back.tm_min != tm.tm_min ||
+        back.tm_sec != tm.tm_sec)
       return std::nullopt;
     return int64_t(t);
   }
@@ -220,7 +238,8 @@ std::optional<int64_t> parseHttpDate(std::string_view text) {
 std::string strongEntityTag(std::string_view opaque) {
   // etagc: %x21 / %x23-7E / obs-text (RFC 9110 §8.8.3).
   for (const char c : opaque)
-    if ((unsigned char)c <= 0x20 || c == '"' || c == 0x7f) throw std::invalid_argument("not an entity-tag: " + shown(opaque));
+    if ((unsigned char)c <= 0x20 || c == '"' || c == 0x7f)
+      throw std::invalid_argument("not an entity-tag: " + shown(opaque));
   return "\"" + std::string(opaque) + "\"";
 }
 
@@ -229,14 +248,16 @@ bool noneMatchHits(std::string_view field, std::string_view etag) {
   const auto tags = entityTags(field);
   if (!tags) return false;
   const std::string_view opaque = etag.substr(0, 2) == "W/" ? etag.substr(2) : etag;
-  return std::any_of(tags->begin(), tags->end(), [&](const EntityTag& t) { return t.quoted == opaque; });
+  return std::any_of(tags->begin(), tags->end(),
+                     [&](const EntityTag& t) { return t.quoted == opaque; });
 }
 
 bool ifRangeHolds(std::string_view field, std::string_view etag, int64_t lastModified) {
   field = trim(field);
   if (field.substr(0, 1) == "\"" || field.substr(0, 2) == "W/") {
     const auto tags = entityTags(field);
-    return tags && tags->size() == 1 && !tags->front().weak && etag.substr(0, 2) != "W/" && tags->front().quoted == etag;
+    return tags && tags->size() == 1 && !tags->front().weak && etag.substr(0, 2) != "W/" &&
+           tags->front().quoted == etag;
   }
   const auto date = parseHttpDate(field);
   return date && *date == lastModified;
@@ -251,15 +272,22 @@ bool bearerTokenMatches(std::string_view authorization, std::string_view token) 
   const std::string expected = "Bearer " + std::string(token);
   if (authorization.size() != expected.size()) return false;
   unsigned char diff = 0;
-  for (size_t i = 0; i < expected.size(); ++i) diff |= (unsigned char)(authorization[i] ^ expected[i]);
+  for (size_t i = 0; i < expected.size(); ++i)
+    diff |= (unsigned char)(authorization[i] ^ expected[i]);
   return diff == 0;
 }
 
 size_t percentDecode(char* text) {
-  const auto hex = [](char c) { return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1; };
+  const auto hex = [](char c) {
+    return c >= '0' && c <= '9'   ? c - '0'
+           : c >= 'a' && c <= 'f' ? c - 'a' + 10
+           : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                  : -1;
+  };
   char* out = text;
   for (char* in = text; *in;) {
-    if (in[0] == '%' && in[1] && in[2] && hex(in[1]) >= 0 && hex(in[2]) >= 0 && !(in[1] == '0' && in[2] == '0')) {
+    if (in[0] == '%' && in[1] && in[2] && hex(in[1]) >= 0 && hex(in[2]) >= 0 &&
+        !(in[1] == '0' && in[2] == '0')) {
       *out++ = char(hex(in[1]) * 16 + hex(in[2]));
       in += 3;
     } else {
@@ -277,11 +305,13 @@ bool isMediaType(std::string_view contentType, std::string_view type) {
 std::optional<uint64_t> contentLength(std::string_view value) { return digits(trim(value)); }
 
 Answer evaluate(const Preconditions& request, std::string_view etag, int64_t lastModified) {
-  if (request.ifNoneMatch ? noneMatchHits(*request.ifNoneMatch, etag)
-                          : request.ifModifiedSince && notModifiedSince(*request.ifModifiedSince, lastModified))
+  if (request.ifNoneMatch
+          ? noneMatchHits(*request.ifNoneMatch, etag)
+          : request.ifModifiedSince && notModifiedSince(*request.ifModifiedSince, lastModified))
     return Answer::NotModified;
   if (!request.range || otherRangeUnit(*request.range)) return Answer::Whole;
-  if (request.ifRange && !ifRangeHolds(*request.ifRange, etag, lastModified)) return Answer::Whole;  // changed since
+  if (request.ifRange && !ifRangeHolds(*request.ifRange, etag, lastModified))
+    return Answer::Whole;  // changed since
   return Answer::Ranges;
 }
 
@@ -290,7 +320,8 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
   std::vector<std::string_view> lengths, codings;
   bool transferEncoding = false;
   // Fields the server reads once (the first): a second one is ambiguous.
-  static constexpr std::string_view kSingle[] = {"Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"};
+  static constexpr std::string_view kSingle[] = {
+      "Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"};
   int singles[std::size(kSingle)] = {};
   for (const auto& [name, value] : headers) {
     if (!isToken(name)) return Refusal{400, "the header name " + shown(name) + " is not a token"};
@@ -322,15 +353,19 @@ std::optional<Refusal> checkFraming(const HeaderList& headers, std::string_view 
     for (const std::string_view c : codings) {
       // A coding may carry parameters (";q=..."): its name is before them.
       const std::string_view name = trim(c.substr(0, c.find(';')));
-      if (!equalsIgnoringCase(name, "chunked")) return Refusal{501, "transfer coding " + shown(name) + " is not supported (only chunked)"};
+      if (!equalsIgnoringCase(name, "chunked"))
+        return Refusal{501, "transfer coding " + shown(name) + " is not supported (only chunked)"};
     }
-    if (codings.size() != 1) return Refusal{400, codings.empty() ? "an empty Transfer-Encoding" : "chunked applied more than once"};
+    if (codings.size() != 1)
+      return Refusal{
+          400, codings.empty() ? "an empty Transfer-Encoding" : "chunked applied more than once"};
     return std::nullopt;
   }
   if (lengths.size() > 1) return Refusal{400, "more than one Content-Length"};
   if (lengths.size() == 1) {
     const auto n = digits(lengths.front());
-    if (!n || lengths.front().size() > 19) return Refusal{400, "Content-Length " + shown(lengths.front()) + " is not a byte count"};
+    if (!n || lengths.front().size() > 19)
+      return Refusal{400, "Content-Length " + shown(lengths.front()) + " is not a byte count"};
   }
   return std::nullopt;
 }

@@ -21,7 +21,8 @@ struct ByteRange {
 // representation: nullopt when malformed (`why` says how); empty when none
 // is satisfiable. Positions past 2^64-1 are valid and lie past the end.
 // Overlapping or touching ranges come back merged, sorted.
-std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size, std::string& why);
+std::optional<std::vector<ByteRange>> parseRanges(std::string_view header, uint64_t size,
+                                                  std::string& why);
 // A Range in a unit other than bytes ("items=0-3"): ignored, the whole
 // representation is sent (RFC 9110 §14.2). One without '=' is malformed.
 bool otherRangeUnit(std::string_view header);
@@ -42,7 +43,8 @@ struct MultipartBody {
 };
 // `boundary` must be 1..70 of RFC 2046's bchars, not ending in a space;
 // throws std::invalid_argument otherwise (it is the server's own choice).
-MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size, std::string_view boundary);
+MultipartBody multipartByteranges(const std::vector<ByteRange>& ranges, uint64_t size,
+                                  std::string_view boundary);
 // What lies at byte `pos` of the body: up to `max` bytes of literal text,
 // or `bytes` of the file from `fileOffset`. bytes == 0: the body has ended.
 struct BodySlice {

@@ -90,7 +90,8 @@ TEST(HttpConditions, IfRangeTakesAStrongTagOrTheExactDate) {
   EXPECT_FALSE(ifRangeHolds("W/\"0123456789abcdef\"", etag, modified));  // weak: the whole file
   EXPECT_FALSE(ifRangeHolds("\"1111111111111111\"", etag, modified));
   EXPECT_TRUE(ifRangeHolds("Sun, 06 Nov 1994 08:49:37 GMT", etag, modified));
-  EXPECT_FALSE(ifRangeHolds("Sun, 06 Nov 1994 08:49:38 GMT", etag, modified));  // later: still not the date
+  EXPECT_FALSE(
+      ifRangeHolds("Sun, 06 Nov 1994 08:49:38 GMT", etag, modified));  // later: still not the date
   EXPECT_FALSE(ifRangeHolds("Sun, 06 Nov 1994 08:49:36 GMT", etag, modified));
   EXPECT_FALSE(ifRangeHolds("garbage", etag, modified));
 }
@@ -104,14 +105,15 @@ TEST(HttpConditions, IfModifiedSince) {
 }
 
 TEST(HttpRanges, HostileOnes) {
-  EXPECT_EQ(ranges("bytes=0-0,0-0,0-0", 1000), (Pairs{{0, 0}}));            // the same byte thrice: once
-  EXPECT_EQ(ranges("bytes=10-19,20-29", 1000), (Pairs{{10, 29}}));         // touching: one part
-  EXPECT_EQ(ranges("bytes=500-599,-100,0-9", 1000), (Pairs{{500, 599}, {900, 999}, {0, 9}}));  // apart: as asked
-  EXPECT_EQ(ranges("bytes=-0", 1000), Pairs{});                           // the last 0 bytes: unsatisfiable
-  EXPECT_EQ(ranges("bytes=-10", 0), Pairs{});                             // nothing to take from
+  EXPECT_EQ(ranges("bytes=0-0,0-0,0-0", 1000), (Pairs{{0, 0}}));    // the same byte thrice: once
+  EXPECT_EQ(ranges("bytes=10-19,20-29", 1000), (Pairs{{10, 29}}));  // touching: one part
+  EXPECT_EQ(ranges("bytes=500-599,-100,0-9", 1000),
+            (Pairs{{500, 599}, {900, 999}, {0, 9}}));  // apart: as asked
+  EXPECT_EQ(ranges("bytes=-0", 1000), Pairs{});        // the last 0 bytes: unsatisfiable
+  EXPECT_EQ(ranges("bytes=-10", 0), Pairs{});          // nothing to take from
   EXPECT_EQ(ranges("bytes=0-", 0), Pairs{});
   EXPECT_EQ(ranges("bytes=18446744073709551615-18446744073709551615", 1000), Pairs{});
-  EXPECT_EQ(ranges("bytes= 0-1 ,\t,2-3", 1000), (Pairs{{0, 3}}));          // white space, empty elements
+  EXPECT_EQ(ranges("bytes= 0-1 ,\t,2-3", 1000), (Pairs{{0, 3}}));  // white space, empty elements
   EXPECT_TRUE(malformed("bytes=0-1;2-3"));
   EXPECT_TRUE(malformed("bytes=0x10-20"));
   EXPECT_TRUE(malformed("bytes=1 - 2"));
@@ -147,18 +149,21 @@ TEST(HttpMultipart, TheBodyOfRfc9110) {
   EXPECT_EQ(body.contentType, "multipart/byteranges; boundary=b0");
   const std::string expected =
       "\r\n--b0\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes 0-1/20\r\n\r\n01"
-      "\r\n--b0\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes 18-19/20\r\n\r\nij"
+      "\r\n--b0\r\nContent-Type: application/octet-stream\r\nContent-Range: bytes "
+      "18-19/20\r\n\r\nij"
       "\r\n--b0--\r\n";
   EXPECT_EQ(body.bytes, expected.size());
-  for (size_t max : {size_t(1), size_t(7), size_t(64 * 1024)}) EXPECT_EQ(readWhole(body, file, max), expected) << max;
+  for (size_t max : {size_t(1), size_t(7), size_t(64 * 1024)})
+    EXPECT_EQ(readWhole(body, file, max), expected) << max;
   EXPECT_EQ(sliceAt(body, body.bytes, 100).bytes, 0u);  // the end
   EXPECT_EQ(sliceAt(body, 18446744073709551615u, 100).bytes, 0u);
   EXPECT_EQ(sliceAt(body, 0, 0).bytes, 0u);
 }
 
 TEST(HttpMultipart, BadBoundariesAreRefused) {
-  for (const std::string& bad : {std::string(""), std::string(71, 'a'), std::string("ends in space "), std::string("a\r\nb"),
-                                std::string("quo\"te"), std::string("semi;colon"), std::string("nul\0", 4)})
+  for (const std::string& bad :
+       {std::string(""), std::string(71, 'a'), std::string("ends in space "), std::string("a\r\nb"),
+        std::string("quo\"te"), std::string("semi;colon"), std::string("nul\0", 4)})
     EXPECT_THROW(multipartByteranges({{0, 0}}, 1, bad), std::invalid_argument) << bad;
   EXPECT_NO_THROW(multipartByteranges({{0, 0}}, 1, std::string(70, 'a')));
   EXPECT_NO_THROW(multipartByteranges({{0, 0}}, 1, "svodag-'()+_,-./:=? x"));
@@ -177,9 +182,11 @@ TEST(HttpDates, OutOfRangeOnesAreRefusedOrClamped) {
   EXPECT_FALSE(parseHttpDate("Sunday, 06-Nov-1994 08:49:37 GMT"));
   EXPECT_FALSE(parseHttpDate("Sun, 06 Nov 1994 08:49:37 UTC"));
   EXPECT_EQ(parseHttpDate("Thu, 01 Jan 1970 00:00:00 GMT"), 0);
-  EXPECT_EQ(parseHttpDate("Wed, 31 Dec 1969 23:59:59 GMT"), -1);  // a real instant, not timegm's error
+  EXPECT_EQ(parseHttpDate("Wed, 31 Dec 1969 23:59:59 GMT"),
+            -1);  // a real instant, not timegm's error
   EXPECT_EQ(formatHttpDate(-1), "Wed, 31 Dec 1969 23:59:59 GMT");
-  EXPECT_EQ(formatHttpDate(-62135596800), "Mon, 01 Jan 0001 00:00:00 GMT");  // four digits, as the format has
+  EXPECT_EQ(formatHttpDate(-62135596800),
+            "Mon, 01 Jan 0001 00:00:00 GMT");  // four digits, as the format has
   EXPECT_EQ(formatHttpDate(std::numeric_limits<int64_t>::min()), "Mon, 01 Jan 0001 00:00:00 GMT");
   EXPECT_EQ(formatHttpDate(std::numeric_limits<int64_t>::max()), "Fri, 31 Dec 9999 23:59:59 GMT");
   EXPECT_EQ(parseHttpDate(formatHttpDate(std::numeric_limits<int64_t>::max())), 253402300799);
@@ -188,7 +195,8 @@ TEST(HttpDates, OutOfRangeOnesAreRefusedOrClamped) {
 TEST(HttpEntityTags, StrongTagsQuoteTheirOpaquePart) {
   EXPECT_EQ(strongEntityTag("0123456789abcdef"), "\"0123456789abcdef\"");
   EXPECT_EQ(strongEntityTag("a-512x512-35-20.png"), "\"a-512x512-35-20.png\"");
-  for (const std::string& bad : {std::string("a\"b"), std::string("a b"), std::string("a\nb"), std::string("\x7f")})
+  for (const std::string& bad :
+       {std::string("a\"b"), std::string("a b"), std::string("a\nb"), std::string("\x7f")})
     EXPECT_THROW(strongEntityTag(bad), std::invalid_argument) << bad;
   EXPECT_TRUE(noneMatchHits("W/" + strongEntityTag("x"), strongEntityTag("x")));
 }
@@ -212,7 +220,7 @@ std::string decoded(std::string text) {
 
 TEST(HttpPercentDecoding, NeverANul) {
   EXPECT_EQ(decoded("a%20b%2Fc%2fd"), "a b/c/d");
-  EXPECT_EQ(decoded("%00"), "%00");  // a NUL would cut the name short: kept, and then refused
+  EXPECT_EQ(decoded("%00"), "%00");      // a NUL would cut the name short: kept, and then refused
   EXPECT_EQ(decoded("x%2500"), "x%00");  // decoded once, not twice
   EXPECT_EQ(decoded("%"), "%");
   EXPECT_EQ(decoded("%4"), "%4");
@@ -236,7 +244,8 @@ TEST(HttpMediaTypes, CaseAndParametersDoNotMatter) {
 TEST(HttpContentLength, DigitsOnly) {
   EXPECT_EQ(contentLength("0"), 0u);
   EXPECT_EQ(contentLength(" 1234 "), 1234u);
-  EXPECT_EQ(contentLength("99999999999999999999"), std::numeric_limits<uint64_t>::max());  // saturates: over any limit
+  EXPECT_EQ(contentLength("99999999999999999999"),
+            std::numeric_limits<uint64_t>::max());  // saturates: over any limit
   EXPECT_FALSE(contentLength(""));
   EXPECT_FALSE(contentLength("-1"));
   EXPECT_FALSE(contentLength("+1"));
@@ -255,7 +264,8 @@ TEST(HttpConditions, TheOrderOfRfc9110) {
   EXPECT_EQ(answer({.ifModifiedSince = before}), Answer::Whole);
   // If-None-Match, when present, decides alone: If-Modified-Since is not read.
   EXPECT_EQ(answer({.ifNoneMatch = "\"other\"", .ifModifiedSince = at}), Answer::Whole);
-  EXPECT_EQ(answer({.ifNoneMatch = "\"other\", " + etag, .ifModifiedSince = before}), Answer::NotModified);
+  EXPECT_EQ(answer({.ifNoneMatch = "\"other\", " + etag, .ifModifiedSince = before}),
+            Answer::NotModified);
   // A 304 wins over a Range.
   EXPECT_EQ(answer({.ifNoneMatch = etag, .range = "bytes=0-1"}), Answer::NotModified);
   EXPECT_EQ(answer({.range = "bytes=0-1"}), Answer::Ranges);
@@ -287,7 +297,8 @@ TEST(HttpFraming, OneValidContentLength) {
   EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length", ""}}), 400u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Content-Length", "99999999999999999999"}}), 400u);
   // A refusal quotes the value cut short: the header may be 16 KiB.
-  const auto r = checkFraming({{"Host", "x"}, {"Content-Length", std::string(10000, '7') + "x"}}, "HTTP/1.1");
+  const auto r =
+      checkFraming({{"Host", "x"}, {"Content-Length", std::string(10000, '7') + "x"}}, "HTTP/1.1");
   ASSERT_TRUE(r);
   EXPECT_LT(r->message.size(), 100u) << r->message;
 }
@@ -298,8 +309,11 @@ TEST(HttpFraming, TransferCodings) {
   EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "gzip, chunked"}}), 501u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "gzip"}}), 501u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "identity"}}), 501u);
-  EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "chunked"}, {"Transfer-Encoding", "chunked"}}), 400u);
-  EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "chunked"}, {"Content-Length", "5"}}), 400u);
+  EXPECT_EQ(
+      refused({{"Host", "x"}, {"Transfer-Encoding", "chunked"}, {"Transfer-Encoding", "chunked"}}),
+      400u);
+  EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", "chunked"}, {"Content-Length", "5"}}),
+            400u);
   EXPECT_EQ(refused({{"Host", "x"}, {"Transfer-Encoding", ""}}), 400u);
   EXPECT_EQ(refused({{"Transfer-Encoding", "chunked"}}, "HTTP/1.0"), 400u);
 }
@@ -333,12 +347,14 @@ TEST(HttpFraming, FieldValuesHoldNoCrLfOrNul) {
 
 TEST(HttpFraming, OneOfEachSingleFieldTheServerReads) {
   // The server reads the first; a cache in front may read the other.
-  for (const char* field : {"Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"}) {
+  for (const char* field :
+       {"Range", "If-Range", "If-Modified-Since", "Authorization", "Content-Type", "Origin"}) {
     EXPECT_EQ(refused({{"Host", "x"}, {field, "a"}, {field, "b"}}), 400u) << field;
     EXPECT_EQ(refused({{"Host", "x"}, {field, "a"}}), std::nullopt) << field;
   }
   // A list field may come in several lines (RFC 9110 §5.3).
-  EXPECT_EQ(refused({{"Host", "x"}, {"If-None-Match", "\"a\""}, {"If-None-Match", "\"b\""}}), std::nullopt);
+  EXPECT_EQ(refused({{"Host", "x"}, {"If-None-Match", "\"a\""}, {"If-None-Match", "\"b\""}}),
+            std::nullopt);
 }
 
 }  // namespace

@@ -27,7 +27,9 @@ namespace svodag::service {
 
 namespace {
 
-double now() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
+double now() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
 
 JobState parseState(const std::string& s) {
   if (s == "queued") return JobState::Queued;
@@ -65,7 +67,9 @@ class Statement {
       throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db));
   }
   ~Statement() { sqlite3_finalize(s_); }
-  Statement& bind(int i, const std::string& v) { return check(sqlite3_bind_text(s_, i, v.c_str(), int(v.size()), SQLITE_TRANSIENT)); }
+  Statement& bind(int i, const std::string& v) {
+    return check(sqlite3_bind_text(s_, i, v.c_str(), int(v.size()), SQLITE_TRANSIENT));
+  }
   Statement& bind(int i, double v) { return check(sqlite3_bind_double(s_, i, v)); }
   bool step() {
     const int rc = sqlite3_step(s_);
@@ -81,7 +85,8 @@ class Statement {
 
  private:
   Statement& check(int rc) {
-    if (rc != SQLITE_OK) throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db_));
+    if (rc != SQLITE_OK)
+      throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db_));
     return *this;
   }
   sqlite3* db_;
@@ -98,8 +103,9 @@ void execute(sqlite3* db, const char* sql) {
 }
 
 std::string requestJson(const BuildRequest& r) {
-  return nlohmann::json{{"input_path", r.inputPath}, {"input", r.inputName}, {"uploaded", r.uploaded},
-                        {"depth", r.depth},          {"mode", r.mode},       {"fill", r.fill}}
+  return nlohmann::json{
+      {"input_path", r.inputPath}, {"input", r.inputName}, {"uploaded", r.uploaded},
+      {"depth", r.depth},          {"mode", r.mode},       {"fill", r.fill}}
       .dump();
 }
 
@@ -127,22 +133,27 @@ int lockRoot(const std::string& root, const std::string& dir) {
     char pid[32] = {};
     const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
     ::close(fd);
-    if (err != EWOULDBLOCK) throw Error(ErrorKind::Io, path + ": cannot lock: " + std::strerror(err));
+    if (err != EWOULDBLOCK)
+      throw Error(ErrorKind::Io, path + ": cannot lock: " + std::strerror(err));
     const std::string holder = n > 0 ? std::string(pid, size_t(n)) : std::string("?");
-    throw Error(ErrorKind::Usage, root + ": another svodag-serve (pid " + holder.substr(0, holder.find('\n')) +
-                                      ") is serving this root; stop it first, or give another --root");
+    throw Error(ErrorKind::Usage,
+                root + ": another svodag-serve (pid " + holder.substr(0, holder.find('\n')) +
+                    ") is serving this root; stop it first, or give another --root");
   }
   const std::string self = std::to_string(::getpid()) + "\n";
   // The pid is only for the message above: the lock holds without it.
-  [[maybe_unused]] const bool noted = ::ftruncate(fd, 0) == 0 && ::pwrite(fd, self.data(), self.size(), 0) == ssize_t(self.size());
+  [[maybe_unused]] const bool noted =
+      ::ftruncate(fd, 0) == 0 && ::pwrite(fd, self.data(), self.size(), 0) == ssize_t(self.size());
   return fd;
 }
 
 // An error of a build as a client may see it: the input named as the client
 // named it, the server's files relative to the root.
-std::string errorForClients(const std::string& text, const std::string& root, const BuildRequest& r) {
+std::string errorForClients(const std::string& text, const std::string& root,
+                            const BuildRequest& r) {
   std::string out = text;
-  for (size_t at = 0; !r.inputPath.empty() && (at = out.find(r.inputPath, at)) != std::string::npos; at += r.inputName.size())
+  for (size_t at = 0; !r.inputPath.empty() && (at = out.find(r.inputPath, at)) != std::string::npos;
+       at += r.inputName.size())
     out.replace(at, r.inputPath.size(), r.inputName);
   return relativeTo(out, root);
 }
@@ -156,11 +167,16 @@ struct JobRunner::Database {
 
 std::string jobStateName(JobState s) {
   switch (s) {
-    case JobState::Queued: return "queued";
-    case JobState::Running: return "running";
-    case JobState::Done: return "done";
-    case JobState::Failed: return "failed";
-    case JobState::Cancelled: return "cancelled";
+    case JobState::Queued:
+      return "queued";
+    case JobState::Running:
+      return "running";
+    case JobState::Done:
+      return "done";
+    case JobState::Failed:
+      return "failed";
+    case JobState::Cancelled:
+      return "cancelled";
   }
   return "?";
 }
@@ -173,13 +189,17 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   std::filesystem::create_directories(config_.root + "/.uploads");
   const std::string path = dir + "/jobs.db";
   db_ = std::make_unique<Database>();
-  if (sqlite3_open(path.c_str(), &db_->handle) != SQLITE_OK) throw Error(ErrorKind::Io, path + ": cannot open the jobs database");
+  if (sqlite3_open(path.c_str(), &db_->handle) != SQLITE_OK)
+    throw Error(ErrorKind::Io, path + ": cannot open the jobs database");
   sqlite3_busy_timeout(db_->handle, 5000);
   // WAL with full sync: a job the server answered 202 for survives a crash.
-  execute(db_->handle, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;"
-               "CREATE TABLE IF NOT EXISTS jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL,"
-               " state TEXT NOT NULL, request TEXT NOT NULL, error TEXT NOT NULL DEFAULT '',"
-               " created REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0);");
+  execute(db_->handle,
+          "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;"
+          "CREATE TABLE IF NOT EXISTS jobs (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE "
+          "NOT NULL,"
+          " state TEXT NOT NULL, request TEXT NOT NULL, error TEXT NOT NULL DEFAULT '',"
+          " created REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT "
+          "0);");
   // Jobs a previous server left running are first in line: they resume.
   Statement running(db_->handle, "SELECT id FROM jobs WHERE state = 'running' ORDER BY seq");
   while (running.step()) queue_.push_back(running.text(0));
@@ -190,7 +210,8 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   // while receiving them, or left by one that died before it could delete.
   std::vector<std::string> keep;
   for (const std::string& id : queue_)
-    if (auto job = loadLocked(id); job && job->request.uploaded) keep.push_back(job->request.inputPath);
+    if (auto job = loadLocked(id); job && job->request.uploaded)
+      keep.push_back(job->request.inputPath);
   for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.uploads")) {
     const std::string path = std::filesystem::absolute(entry.path()).string();
     if (std::find(keep.begin(), keep.end(), path) == keep.end()) {
@@ -232,7 +253,8 @@ JobRunner::~JobRunner() {
 }
 
 void JobRunner::start() {
-  for (int i = 0; i < std::max(1, config_.maxRunning); ++i) workers_.emplace_back([this] { work(); });
+  for (int i = 0; i < std::max(1, config_.maxRunning); ++i)
+    workers_.emplace_back([this] { work(); });
 }
 
 size_t JobRunner::queued() {
@@ -244,7 +266,8 @@ std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
   std::lock_guard lock(mutex_);
   if (queue_.size() >= size_t(std::max(0, config_.maxQueued))) return std::nullopt;
   const std::string id = newId();
-  Statement insert(db_->handle, "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
+  Statement insert(db_->handle,
+                   "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
   insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();
   queue_.push_back(id);
   wake_.notify_one();
@@ -252,7 +275,9 @@ std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
 }
 
 std::optional<JobStatus> JobRunner::loadLocked(const std::string& id) {
-  Statement select(db_->handle, "SELECT state, request, error, created, started, finished FROM jobs WHERE id = ?");
+  Statement select(
+      db_->handle,
+      "SELECT state, request, error, created, started, finished FROM jobs WHERE id = ?");
   select.bind(1, id);
   if (!select.step()) return std::nullopt;
   JobStatus s;
@@ -333,7 +358,8 @@ void JobRunner::removeWork(const std::string& id) {
   std::filesystem::remove_all(config_.root + "/.work/" + id, ignored);
 }
 
-void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error) {
+void JobRunner::finish(const std::string& id, const BuildRequest& request, JobState state,
+                       const std::string& error) {
   // The end is recorded first: a server that dies before the files go
   // leaves debris its successor removes, never a job that runs again
   // without its upload or work.
@@ -353,7 +379,8 @@ void JobRunner::run(const std::string& id) {
     std::lock_guard lock(mutex_);
     cancelledEarly = live_[id].cancelRequested;
   }
-  if (cancelledEarly) return finish(id, job->request, JobState::Cancelled, "");  // between the queue and here
+  if (cancelledEarly)
+    return finish(id, job->request, JobState::Cancelled, "");  // between the queue and here
   const std::string output = config_.root + "/" + id + ".svdag";
   const double started = now();
   // A build that finished while the previous server died before it could
@@ -367,7 +394,9 @@ void JobRunner::run(const std::string& id) {
     // until the kernel has reaped it: try again for a while.
     for (int attempt = 0;; ++attempt) {
       exec(id, *job, error, exitCode, cancelled);
-      if (cancelled || exitCode == 0 || attempt >= 20 || error.find("another build is using this work directory") == std::string::npos) break;
+      if (cancelled || exitCode == 0 || attempt >= 20 ||
+          error.find("another build is using this work directory") == std::string::npos)
+        break;
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
     {
@@ -377,7 +406,9 @@ void JobRunner::run(const std::string& id) {
     // A build that finished before the cancel reached it is done.
     if (cancelled && exitCode != 0) return finish(id, job->request, JobState::Cancelled, "");
     if (exitCode != 0)
-      return finish(id, job->request, JobState::Failed, error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
+      return finish(
+          id, job->request, JobState::Failed,
+          error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
   }
   finish(id, job->request, JobState::Done, "");
   std::lock_guard lock(mutex_);
@@ -389,20 +420,39 @@ void JobRunner::run(const std::string& id) {
   ++durations_.count;
 }
 
-void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode, bool& cancelled) {
+void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
+                     bool& cancelled) {
   const BuildRequest& r = job.request;
-  std::vector<std::string> args = {config_.svodagBinary, "build", r.inputPath, "-o", config_.root + "/" + id + ".svdag",
-                                   "--depth", std::to_string(r.depth), "--mode", r.mode, "--fill", r.fill,
-                                   "--work", config_.root + "/.work/" + id, "--progress", "json", "--strict"};
-  if (config_.threadsPerBuild > 0) args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
-  if (!config_.memoryPerBuild.empty()) args.insert(args.end(), {"--memory", config_.memoryPerBuild});
-  if (config_.maxVoxelsPerBuild > 0) args.insert(args.end(), {"--max-voxels", std::to_string(config_.maxVoxelsPerBuild)});
-  if (config_.maxDiskPerBuild > 0) args.insert(args.end(), {"--max-disk", std::to_string(config_.maxDiskPerBuild)});
+  std::vector<std::string> args = {config_.svodagBinary,
+                                   "build",
+                                   r.inputPath,
+                                   "-o",
+                                   config_.root + "/" + id + ".svdag",
+                                   "--depth",
+                                   std::to_string(r.depth),
+                                   "--mode",
+                                   r.mode,
+                                   "--fill",
+                                   r.fill,
+                                   "--work",
+                                   config_.root + "/.work/" + id,
+                                   "--progress",
+                                   "json",
+                                   "--strict"};
+  if (config_.threadsPerBuild > 0)
+    args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
+  if (!config_.memoryPerBuild.empty())
+    args.insert(args.end(), {"--memory", config_.memoryPerBuild});
+  if (config_.maxVoxelsPerBuild > 0)
+    args.insert(args.end(), {"--max-voxels", std::to_string(config_.maxVoxelsPerBuild)});
+  if (config_.maxDiskPerBuild > 0)
+    args.insert(args.end(), {"--max-disk", std::to_string(config_.maxDiskPerBuild)});
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throw Error(ErrorKind::Io, "cannot make a pipe for the build");
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0)
+    throw Error(ErrorKind::Io, "cannot make a pipe for the build");
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
@@ -436,31 +486,39 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   {
     std::lock_guard lock(mutex_);
     live_[id].pid = pid;
-    if (stopping_) ::kill(pid, SIGKILL);
-    else if (live_[id].cancelRequested) terminate(pid);
+    if (stopping_)
+      ::kill(pid, SIGKILL);
+    else if (live_[id].cancelRequested)
+      terminate(pid);
   }
   // The progress lines (JSON) update the job; any other line is kept as
   // the error text.
   std::string buffer, lastError;
   // Past the time limit the build is killed; its pipe then ends.
-  const bool timedOut = readChildOutput(pipeFds[0], pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
-    buffer.append(data, size);
-    if (buffer.size() > (1u << 20) && buffer.find('\n') == std::string::npos) buffer.erase(0, buffer.size() - 4096);  // no newline: keep the tail
-    for (size_t newline; (newline = buffer.find('\n')) != std::string::npos;) {
-      const std::string line = buffer.substr(0, newline);
-      buffer.erase(0, newline + 1);
-      const auto j = nlohmann::json::parse(line, nullptr, false);
-      if (!j.is_object() || !j.contains("event")) {
-        if (!line.empty()) lastError = line;
-        continue;
-      }
-      std::lock_guard lock(mutex_);
-      Live& live = live_[id];
-      if (j.contains("stage") && j["stage"].is_string()) live.stage = j["stage"];
-      live.percent = j.contains("percent") && j["percent"].is_number() ? std::optional<double>(j["percent"].get<double>()) : std::nullopt;
-      live.eta = j.contains("eta_s") && j["eta_s"].is_number() ? std::optional<double>(j["eta_s"].get<double>()) : std::nullopt;
-    }
-  });
+  const bool timedOut = readChildOutput(
+      pipeFds[0], pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
+        buffer.append(data, size);
+        if (buffer.size() > (1u << 20) && buffer.find('\n') == std::string::npos)
+          buffer.erase(0, buffer.size() - 4096);  // no newline: keep the tail
+        for (size_t newline; (newline = buffer.find('\n')) != std::string::npos;) {
+          const std::string line = buffer.substr(0, newline);
+          buffer.erase(0, newline + 1);
+          const auto j = nlohmann::json::parse(line, nullptr, false);
+          if (!j.is_object() || !j.contains("event")) {
+            if (!line.empty()) lastError = line;
+            continue;
+          }
+          std::lock_guard lock(mutex_);
+          Live& live = live_[id];
+          if (j.contains("stage") && j["stage"].is_string()) live.stage = j["stage"];
+          live.percent = j.contains("percent") && j["percent"].is_number()
+                             ? std::optional<double>(j["percent"].get<double>())
+                             : std::nullopt;
+          live.eta = j.contains("eta_s") && j["eta_s"].is_number()
+                         ? std::optional<double>(j["eta_s"].get<double>())
+                         : std::nullopt;
+        }
+      });
   ::close(pipeFds[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
@@ -470,13 +528,17 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   cancelled = live_[id].cancelRequested;
   exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   error = lastError.rfind("svodag: ", 0) == 0 ? lastError.substr(8) : lastError;
-  if (timedOut) error = "the build exceeded the time limit of " + std::to_string(config_.timeLimitSeconds) + " s";
+  if (timedOut)
+    error =
+        "the build exceeded the time limit of " + std::to_string(config_.timeLimitSeconds) + " s";
 }
 
 std::map<std::string, uint64_t> JobRunner::countsByState() {
   std::lock_guard lock(mutex_);
   std::map<std::string, uint64_t> counts;
-  for (JobState s : {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed, JobState::Cancelled}) counts[jobStateName(s)] = 0;
+  for (JobState s :
+       {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed, JobState::Cancelled})
+    counts[jobStateName(s)] = 0;
   Statement select(db_->handle, "SELECT state, COUNT(*) FROM jobs GROUP BY state");
   while (select.step()) counts[select.text(0)] = uint64_t(select.number(1));
   return counts;

@@ -31,9 +31,9 @@ enum class JobState { Queued, Running, Done, Failed, Cancelled };
 std::string jobStateName(JobState s);
 
 struct BuildRequest {
-  std::string inputPath;   // absolute: under --inputs, or the uploaded file
-  std::string inputName;   // as the client gave it ("upload.ply" for uploads)
-  bool uploaded = false;   // the input is ours to delete when the job ends
+  std::string inputPath;  // absolute: under --inputs, or the uploaded file
+  std::string inputName;  // as the client gave it ("upload.ply" for uploads)
+  bool uploaded = false;  // the input is ours to delete when the job ends
   int depth = 12;
   std::string mode = "conservative";
   std::string fill = "surface";
@@ -43,9 +43,9 @@ struct JobStatus {
   std::string id;
   JobState state = JobState::Queued;
   BuildRequest request;
-  std::string stage;                // of a running build
-  std::optional<double> percent;    // of the stage
-  std::optional<double> etaSeconds; // of the stage
+  std::string stage;                 // of a running build
+  std::optional<double> percent;     // of the stage
+  std::optional<double> etaSeconds;  // of the stage
   std::string error;
   double created = 0, started = 0, finished = 0;  // Unix seconds; 0: not yet
 };
@@ -58,12 +58,13 @@ struct RunnerConfig {
   // --max-upload, so the queue is bounded like the uploads are.
   int maxQueued = kDefaultMaxQueued;
   static constexpr int kDefaultMaxQueued = 64;
-  int threadsPerBuild = 0;   // --threads of each build (0: its default)
+  int threadsPerBuild = 0;     // --threads of each build (0: its default)
   std::string memoryPerBuild;  // --memory of each build ("" : its default)
   // Wall seconds one run of a build may take before it is killed and its job
   // fails (0: no limit). A build held up (stopped, swapping) counts too.
   int timeLimitSeconds = kDefaultBuildTimeLimitSeconds;
-  static constexpr int kDefaultBuildTimeLimitSeconds = 6 * 3600;  // the bunny at depth 17: 16 min (docs/scaling.md)
+  static constexpr int kDefaultBuildTimeLimitSeconds =
+      6 * 3600;  // the bunny at depth 17: 16 min (docs/scaling.md)
   // --max-voxels and --max-disk of each build (0: none): a job past them
   // fails with the build's message (service/README.md, "Limits").
   uint64_t maxVoxelsPerBuild = kDefaultBuildMaxVoxels;
@@ -80,7 +81,7 @@ class JobRunner {
   // one holds it), opens (or creates) the database; jobs left running are
   // queued again.
   explicit JobRunner(RunnerConfig config);
-  ~JobRunner();                             // stops the workers and kills running builds (they resume next time)
+  ~JobRunner();  // stops the workers and kills running builds (they resume next time)
 
   void start();
   // Kills the running builds and joins the workers; their jobs stay
@@ -96,8 +97,8 @@ class JobRunner {
 
   std::map<std::string, uint64_t> countsByState();
   struct Durations {
-    std::vector<double> bounds;          // histogram bucket upper bounds, seconds
-    std::vector<uint64_t> counts;        // cumulative, one per bound, then +Inf
+    std::vector<double> bounds;    // histogram bucket upper bounds, seconds
+    std::vector<uint64_t> counts;  // cumulative, one per bound, then +Inf
     double sum = 0;
     uint64_t count = 0;
   };
@@ -112,17 +113,19 @@ class JobRunner {
   };
   void work();
   void run(const std::string& id);
-  void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode, bool& cancelled);
+  void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
+            bool& cancelled);
   void setState(const std::string& id, JobState state, const std::string& error);
   // The end of a job: its work directory and upload removed, its state and
   // error (as a client may see it) recorded.
-  void finish(const std::string& id, const BuildRequest& request, JobState state, const std::string& error);
+  void finish(const std::string& id, const BuildRequest& request, JobState state,
+              const std::string& error);
   void removeWork(const std::string& id);  // ROOT/.work/ID, if there is one
   std::optional<JobStatus> loadLocked(const std::string& id);
 
   RunnerConfig config_;
   int rootLock_ = -1;  // ROOT/.svodag-serve/lock, flock'ed for the runner's life
-  std::mutex mutex_;  // the database, the queue and `live_`
+  std::mutex mutex_;   // the database, the queue and `live_`
   std::condition_variable wake_;
   struct Database;  // the open SQLite database (jobs.cpp)
   std::unique_ptr<Database> db_;

@@ -17,7 +17,9 @@ namespace svodag::service {
 bool isValidId(std::string_view id) {
   if (id.empty() || id.size() > 128 || id[0] == '.') return false;
   for (char c : id)
-    if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' || c == '.')) return false;
+    if (!((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
+          c == '-' || c == '.'))
+      return false;
   return true;
 }
 
@@ -37,7 +39,9 @@ std::string relativeTo(std::string text, const std::string& folder) {
   std::string bare = folder;
   while (bare.size() > 1 && bare.back() == '/') bare.pop_back();
   if (bare.size() <= 1) return text;  // "" or "/": nothing to take out
-  auto nameCharacter = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-'; };
+  auto nameCharacter = [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-';
+  };
   std::string out;
   for (size_t at = 0;;) {
     const size_t hit = text.find(bare, at);
@@ -72,8 +76,10 @@ ResolvedPath resolveUnder(const std::string& root, std::string_view relative) {
   size_t start = 0;
   while (start <= relative.size()) {
     const size_t slash = relative.find('/', start);
-    const std::string_view part = relative.substr(start, slash == std::string_view::npos ? std::string_view::npos : slash - start);
-    if (part.empty() || part == "." || part == "..") return out.error = "path component \"" + std::string(part) + "\" is not allowed", out;
+    const std::string_view part = relative.substr(
+        start, slash == std::string_view::npos ? std::string_view::npos : slash - start);
+    if (part.empty() || part == "." || part == "..")
+      return out.error = "path component \"" + std::string(part) + "\" is not allowed", out;
     if (part.size() > 255) return out.error = "path component longer than 255 bytes", out;
     for (unsigned char c : part)
       if (c < 0x20 || c == 0x7f) return out.error = "control characters (or NUL) in the path", out;
@@ -85,10 +91,12 @@ ResolvedPath resolveUnder(const std::string& root, std::string_view relative) {
   const auto real = realPath(*realRoot + "/" + std::string(relative));
   if (!real) return out.kind = FailureKind::NotFound, out.error = "no such file", out;
   // Inside the root, after every symlink is followed.
-  if (real->size() <= realRoot->size() + 1 || real->compare(0, realRoot->size(), *realRoot) != 0 || (*real)[realRoot->size()] != '/')
+  if (real->size() <= realRoot->size() + 1 || real->compare(0, realRoot->size(), *realRoot) != 0 ||
+      (*real)[realRoot->size()] != '/')
     return out.kind = FailureKind::NotFound, out.error = "no such file", out;
   struct stat st;
-  if (::stat(real->c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return out.kind = FailureKind::NotFound, out.error = "not a regular file", out;
+  if (::stat(real->c_str(), &st) != 0 || !S_ISREG(st.st_mode))
+    return out.kind = FailureKind::NotFound, out.error = "not a regular file", out;
   out.path = *real;
   return out;
 }

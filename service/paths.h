@@ -24,7 +24,8 @@ bool isValidId(std::string_view id);
 struct ResolvedPath {
   std::string path;   // absolute, symlinks resolved, inside the root
   std::string error;  // why not, when path is empty
-  FailureKind kind = FailureKind::BadName;  // NotFound: well-formed, but names nothing inside the root
+  FailureKind kind =
+      FailureKind::BadName;  // NotFound: well-formed, but names nothing inside the root
 };
 
 // `relative` under `root`: at most 1024 bytes, components of at most 255

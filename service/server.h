@@ -19,13 +19,13 @@ struct ServerConfig {
   std::string root;    // the DAGs: ROOT/ID.svdag
   std::string inputs;  // meshes a build may name; "" : builds from uploads only
   std::string host = "127.0.0.1";
-  int port = 8080;     // 0: any free port (Server::port() says which)
-  std::string token;   // bearer token for POST and DELETE; "" : none needed
+  int port = 8080;    // 0: any free port (Server::port() says which)
+  std::string token;  // bearer token for POST and DELETE; "" : none needed
   uint64_t maxUploadBytes = uint64_t{1} << 30;
   bool reusePort = false;  // share the port with other processes (SO_REUSEPORT)
   int maxConnections = 1024;
   int maxConnectionsPerIp = 32;
-  int timeoutSeconds = 30;          // a connection idle this long is closed
+  int timeoutSeconds = 30;  // a connection idle this long is closed
   // A request's line and headers must arrive within headerTimeoutSeconds,
   // its body too within requestTimeoutSeconds, counted from the connection's
   // opening or the previous response's end: a client that trickles bytes

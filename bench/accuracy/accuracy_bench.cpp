@@ -28,7 +28,8 @@ Difference compare(const VoxelSet& mode, const VoxelSet& reference) {
   Difference d;
   size_t i = 0, j = 0;
   while (i < mode.bricks.size() || j < reference.bricks.size()) {
-    if (j == reference.bricks.size() || (i < mode.bricks.size() && mode.bricks[i].key < reference.bricks[j].key)) {
+    if (j == reference.bricks.size() ||
+        (i < mode.bricks.size() && mode.bricks[i].key < reference.bricks[j].key)) {
       d.extra += std::popcount(mode.bricks[i++].mask);
     } else if (i == mode.bricks.size() || reference.bricks[j].key < mode.bricks[i].key) {
       d.missed += std::popcount(reference.bricks[j++].mask);
@@ -47,12 +48,14 @@ bool hasVoxel(const VoxelSet& set, int64_t x, int64_t y, int64_t z) {
   const uint64_t key = mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)});
   auto it = std::lower_bound(set.bricks.begin(), set.bricks.end(), brickKeyOfVoxel(key),
                              [](const Brick& b, uint64_t k) { return b.key < k; });
-  return it != set.bricks.end() && it->key == brickKeyOfVoxel(key) && (it->mask >> brickBitOfVoxel(key) & 1);
+  return it != set.bricks.end() && it->key == brickKeyOfVoxel(key) &&
+         (it->mask >> brickBitOfVoxel(key) & 1);
 }
 
 // Distance (voxel units) from p to the nearest set voxel, searched out to `limit`.
 double distanceToSet(const VoxelSet& set, const Vec3& p, int limit) {
-  const int64_t c[3] = {int64_t(std::floor(p[0])), int64_t(std::floor(p[1])), int64_t(std::floor(p[2]))};
+  const int64_t c[3] = {int64_t(std::floor(p[0])), int64_t(std::floor(p[1])),
+                        int64_t(std::floor(p[2]))};
   double best = INFINITY;
   for (int r = 0; r <= limit; ++r) {
     if (best <= r - 1) break;  // nothing in a farther shell can be closer
@@ -76,7 +79,8 @@ double distanceToSet(const VoxelSet& set, const Vec3& p, int limit) {
 
 // The largest distance from points on the mesh (every quarter voxel on a
 // random sample of triangles) to the nearest set voxel.
-double largestDistance(const TriangleMesh& mesh, const WorldTransform& t, const VoxelSet& set, size_t sampleTriangles) {
+double largestDistance(const TriangleMesh& mesh, const WorldTransform& t, const VoxelSet& set,
+                       size_t sampleTriangles) {
   std::mt19937_64 rng(1);
   double worst = 0;
   for (size_t s = 0; s < std::min(sampleTriangles, mesh.triangles.size()); ++s) {
@@ -87,7 +91,8 @@ double largestDistance(const TriangleMesh& mesh, const WorldTransform& t, const 
     double longest = 0;
     for (int k = 0; k < 3; ++k) {
       double l2 = 0;
-      for (int a = 0; a < 3; ++a) l2 += (v[(k + 1) % 3][a] - v[k][a]) * (v[(k + 1) % 3][a] - v[k][a]);
+      for (int a = 0; a < 3; ++a)
+        l2 += (v[(k + 1) % 3][a] - v[k][a]) * (v[(k + 1) % 3][a] - v[k][a]);
       longest = std::max(longest, std::sqrt(l2));
     }
     const int steps = std::max(1, int(std::ceil(longest * 4)));
@@ -95,7 +100,8 @@ double largestDistance(const TriangleMesh& mesh, const WorldTransform& t, const 
       for (int j = 0; i + j <= steps; ++j) {
         const double u = double(i) / steps, w = double(j) / steps;
         Vec3 p;
-        for (int a = 0; a < 3; ++a) p[a] = v[0][a] + u * (v[1][a] - v[0][a]) + w * (v[2][a] - v[0][a]);
+        for (int a = 0; a < 3; ++a)
+          p[a] = v[0][a] + u * (v[1][a] - v[0][a]) + w * (v[2][a] - v[0][a]);
         worst = std::max(worst, distanceToSet(set, p, 4));
       }
   }
@@ -127,18 +133,26 @@ int main(int argc, char** argv) {
     for (int depth : depths) {
       const WorldTransform transform = fitGrid(bounds, depth, path);
       VoxelSet reference;
-      for (VoxelMode mode : {VoxelMode::Exact, VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample}) {
+      for (VoxelMode mode :
+           {VoxelMode::Exact, VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample}) {
         VoxelizeStats stats;
         const auto start = std::chrono::steady_clock::now();
         VoxelSet set = voxelizeMesh(mesh, transform, depth, mode, Fill::Surface, &stats, threads);
-        const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        const double seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         if (mode == VoxelMode::Exact) reference = set;
         const Difference d = compare(set, reference);
         const nlohmann::json row = {
-            {"scan", std::filesystem::path(path).stem().string()}, {"depth", depth},
-            {"mode", modeName(mode)}, {"seconds", seconds}, {"threads", threads},
-            {"voxels", set.voxelCount()}, {"missed", d.missed}, {"extra", d.extra},
-            {"exact_tests", stats.exactTests}, {"candidate_pairs", stats.candidatePairs},
+            {"scan", std::filesystem::path(path).stem().string()},
+            {"depth", depth},
+            {"mode", modeName(mode)},
+            {"seconds", seconds},
+            {"threads", threads},
+            {"voxels", set.voxelCount()},
+            {"missed", d.missed},
+            {"extra", d.extra},
+            {"exact_tests", stats.exactTests},
+            {"candidate_pairs", stats.candidatePairs},
             {"largest_distance_voxels", largestDistance(mesh, transform, set, sampleTriangles)},
             {"sample_triangles", std::min(sampleTriangles, mesh.triangles.size())}};
         std::printf("%s\n", row.dump().c_str());

@@ -34,7 +34,8 @@ using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point = Kernel::Point_3;
 using Mesh = CGAL::Surface_mesh<Point>;
 
-static_assert(std::endian::native == std::endian::little, "the PLY writer copies native little-endian bytes");
+static_assert(std::endian::native == std::endian::little,
+              "the PLY writer copies native little-endian bytes");
 
 constexpr int kUsage = 2;
 constexpr int kInput = 3;
@@ -64,10 +65,13 @@ Mesh readSoupOrMesh(const std::string& path) {
   PMP::repair_polygon_soup(points, polygons);
   PMP::orient_polygon_soup(points, polygons);
   if (!PMP::is_polygon_soup_a_polygon_mesh(polygons))
-    throw Failure{kInput, path + ": not a valid polygon mesh, even after repairing and orienting the polygon soup"};
+    throw Failure{
+        kInput,
+        path + ": not a valid polygon mesh, even after repairing and orienting the polygon soup"};
   mesh.clear();
   PMP::polygon_soup_to_polygon_mesh(points, polygons, mesh);
-  std::fprintf(stderr, "%s: not a manifold polygon mesh as read; repaired as a polygon soup\n", path.c_str());
+  std::fprintf(stderr, "%s: not a manifold polygon mesh as read; repaired as a polygon soup\n",
+               path.c_str());
   return mesh;
 }
 
@@ -100,8 +104,10 @@ Counts afterStep(const Counts& c) {
 // A write buffer over a FILE*, flushed in large blocks.
 class Writer {
  public:
-  Writer(const std::string& path) : path_(path), file_(std::fopen(path.c_str(), "wb")), buffer_(std::size_t{8} << 20) {
-    if (file_ == nullptr) throw Failure{kIo, path + ": cannot open for writing: " + std::strerror(errno)};
+  Writer(const std::string& path)
+      : path_(path), file_(std::fopen(path.c_str(), "wb")), buffer_(std::size_t{8} << 20) {
+    if (file_ == nullptr)
+      throw Failure{kIo, path + ": cannot open for writing: " + std::strerror(errno)};
   }
   ~Writer() {
     if (file_ != nullptr) std::fclose(file_);
@@ -132,7 +138,9 @@ class Writer {
     if (used_ > 0 && std::fwrite(buffer_.data(), 1, used_, file_) != used_) fail();
     used_ = 0;
   }
-  [[noreturn]] void fail() { throw Failure{kIo, path_ + ": write failed: " + std::strerror(errno)}; }
+  [[noreturn]] void fail() {
+    throw Failure{kIo, path_ + ": write failed: " + std::strerror(errno)};
+  }
 
   std::string path_;
   std::FILE* file_;
@@ -142,7 +150,9 @@ class Writer {
 
 void writePly(const Mesh& mesh, const std::string& path) {
   Writer out(path);
-  out.text("ply\nformat binary_little_endian 1.0\ncomment Loop subdivision by svodag bench/scale/subdivide\n");
+  out.text(
+      "ply\nformat binary_little_endian 1.0\ncomment Loop subdivision by svodag "
+      "bench/scale/subdivide\n");
   out.text("element vertex " + std::to_string(mesh.number_of_vertices()) + "\n");
   out.text("property double x\nproperty double y\nproperty double z\n");
   out.text("element face " + std::to_string(mesh.number_of_faces()) + "\n");
@@ -193,11 +203,13 @@ int run(int argc, char** argv) {
   const auto start = std::chrono::steady_clock::now();
   Mesh mesh = readMesh(in);
   if (!CGAL::is_valid_polygon_mesh(mesh)) throw Failure{kInput, in + ": not a valid polygon mesh"};
-  if (!CGAL::is_triangle_mesh(mesh)) throw Failure{kInput, in + ": not a triangle mesh (a face has more than 3 sides)"};
+  if (!CGAL::is_triangle_mesh(mesh))
+    throw Failure{kInput, in + ": not a triangle mesh (a face has more than 3 sides)"};
   if (mesh.has_garbage()) mesh.collect_garbage();
   const double readSeconds = seconds(start);
-  std::printf("%s: %zu vertices, %zu faces, read in %.2f s\n", in.c_str(), std::size_t{mesh.number_of_vertices()},
-              std::size_t{mesh.number_of_faces()}, readSeconds);
+  std::printf("%s: %zu vertices, %zu faces, read in %.2f s\n", in.c_str(),
+              std::size_t{mesh.number_of_vertices()}, std::size_t{mesh.number_of_faces()},
+              readSeconds);
 
   // Plan the steps first, so that a count past what the output can index
   // (PLY int indices; Surface_mesh's 32-bit halfedge indices) fails now.
@@ -208,17 +220,19 @@ int run(int argc, char** argv) {
     ++steps;
     if (counts.vertices > std::numeric_limits<std::int32_t>::max() ||
         counts.halfedges >= std::numeric_limits<std::uint32_t>::max())
-      throw Failure{kUsage, "--min-triangles " + std::to_string(minTriangles) + ": " + std::to_string(steps) +
-                                " steps would make " + std::to_string(counts.faces) +
-                                " triangles, past the 32-bit indices of the mesh and the PLY output"};
+      throw Failure{
+          kUsage, "--min-triangles " + std::to_string(minTriangles) + ": " + std::to_string(steps) +
+                      " steps would make " + std::to_string(counts.faces) +
+                      " triangles, past the 32-bit indices of the mesh and the PLY output"};
   }
 
   const auto subdivideStart = std::chrono::steady_clock::now();
   for (int step = 1; step <= steps; ++step) {
     const auto stepStart = std::chrono::steady_clock::now();
     CGAL::Subdivision_method_3::Loop_subdivision(mesh, CGAL::parameters::number_of_iterations(1));
-    std::printf("step %d: %zu vertices, %zu faces, %.2f s\n", step, std::size_t{mesh.number_of_vertices()},
-                std::size_t{mesh.number_of_faces()}, seconds(stepStart));
+    std::printf("step %d: %zu vertices, %zu faces, %.2f s\n", step,
+                std::size_t{mesh.number_of_vertices()}, std::size_t{mesh.number_of_faces()},
+                seconds(stepStart));
     std::fflush(stdout);
   }
   const double subdivideSeconds = seconds(subdivideStart);
@@ -227,9 +241,11 @@ int run(int argc, char** argv) {
   const auto writeStart = std::chrono::steady_clock::now();
   writePly(mesh, out);
   const double writeSeconds = seconds(writeStart);
-  std::printf("%s: %zu vertices, %zu faces, %d steps; read %.2f s, subdivide %.2f s, write %.2f s, total %.2f s\n",
-              out.c_str(), std::size_t{mesh.number_of_vertices()}, std::size_t{mesh.number_of_faces()}, steps,
-              readSeconds, subdivideSeconds, writeSeconds, seconds(start));
+  std::printf(
+      "%s: %zu vertices, %zu faces, %d steps; read %.2f s, subdivide %.2f s, write %.2f s, total "
+      "%.2f s\n",
+      out.c_str(), std::size_t{mesh.number_of_vertices()}, std::size_t{mesh.number_of_faces()},
+      steps, readSeconds, subdivideSeconds, writeSeconds, seconds(start));
   return 0;
 }
 

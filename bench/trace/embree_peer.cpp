@@ -24,20 +24,28 @@ namespace {
 
 const char* embreeErrorName(RTCError e) {
   switch (e) {
-    case RTC_ERROR_NONE: return "no error";
-    case RTC_ERROR_UNKNOWN: return "unknown error";
-    case RTC_ERROR_INVALID_ARGUMENT: return "invalid argument";
-    case RTC_ERROR_INVALID_OPERATION: return "invalid operation";
-    case RTC_ERROR_OUT_OF_MEMORY: return "out of memory";
-    case RTC_ERROR_UNSUPPORTED_CPU: return "unsupported CPU";
-    case RTC_ERROR_CANCELLED: return "cancelled";
+    case RTC_ERROR_NONE:
+      return "no error";
+    case RTC_ERROR_UNKNOWN:
+      return "unknown error";
+    case RTC_ERROR_INVALID_ARGUMENT:
+      return "invalid argument";
+    case RTC_ERROR_INVALID_OPERATION:
+      return "invalid operation";
+    case RTC_ERROR_OUT_OF_MEMORY:
+      return "out of memory";
+    case RTC_ERROR_UNSUPPORTED_CPU:
+      return "unsupported CPU";
+    case RTC_ERROR_CANCELLED:
+      return "cancelled";
   }
   return "unrecognized error";
 }
 
 void checkDevice(RTCDevice device, const char* what) {
   const RTCError e = rtcGetDeviceError(device);
-  if (e != RTC_ERROR_NONE) throw Error(ErrorKind::Io, std::string("Embree: ") + what + ": " + embreeErrorName(e));
+  if (e != RTC_ERROR_NONE)
+    throw Error(ErrorKind::Io, std::string("Embree: ") + what + ": " + embreeErrorName(e));
 }
 
 // Embree asks every thread that traces to flush denormals to zero (its
@@ -80,11 +88,13 @@ EmbreePeer::EmbreePeer(const TriangleMesh& mesh) : state_(std::make_unique<State
   for (const auto& t : mesh.triangles)
     for (uint32_t v : t)
       if (v >= mesh.vertices.size())
-        throw Error(ErrorKind::Usage, "Embree peer: a triangle names vertex " + std::to_string(v) + " of " +
-                                          std::to_string(mesh.vertices.size()));
+        throw Error(ErrorKind::Usage, "Embree peer: a triangle names vertex " + std::to_string(v) +
+                                          " of " + std::to_string(mesh.vertices.size()));
   State& s = *state_;
   s.device = rtcNewDevice(nullptr);
-  if (!s.device) throw Error(ErrorKind::Io, std::string("Embree: cannot create a device: ") + embreeErrorName(rtcGetDeviceError(nullptr)));
+  if (!s.device)
+    throw Error(ErrorKind::Io, std::string("Embree: cannot create a device: ") +
+                                   embreeErrorName(rtcGetDeviceError(nullptr)));
 
   // The build is everything from the float copy of the mesh to the
   // committed BVH: what a user of Embree pays before the first ray.
@@ -95,10 +105,12 @@ EmbreePeer::EmbreePeer(const TriangleMesh& mesh) : state_(std::make_unique<State
   if (!mesh.triangles.empty()) {
     RTCGeometry geometry = rtcNewGeometry(s.device, RTC_GEOMETRY_TYPE_TRIANGLE);
     // Embree allocates these itself, with the padding it reads past the end.
-    auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                                                 3 * sizeof(float), mesh.vertices.size()));
-    auto* indices = static_cast<uint32_t*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                                                   3 * sizeof(uint32_t), mesh.triangles.size()));
+    auto* vertices = static_cast<float*>(
+        rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                3 * sizeof(float), mesh.vertices.size()));
+    auto* indices = static_cast<uint32_t*>(
+        rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                3 * sizeof(uint32_t), mesh.triangles.size()));
     if (!vertices || !indices) {
       rtcReleaseGeometry(geometry);
       checkDevice(s.device, "cannot allocate the mesh buffers");
@@ -122,7 +134,8 @@ EmbreePeer::~EmbreePeer() {
   if (state_->device) rtcReleaseDevice(state_->device);
 }
 
-PeerResult EmbreePeer::tracePrimary(const CameraRays& camera, const WorldTransform& transform, int threads) const {
+PeerResult EmbreePeer::tracePrimary(const CameraRays& camera, const WorldTransform& transform,
+                                    int threads) const {
   const RTCScene scene = state_->scene;
   std::atomic<int> nextRow{0};
   std::atomic<uint64_t> hits{0};
@@ -149,8 +162,8 @@ PeerResult EmbreePeer::tracePrimary(const CameraRays& camera, const WorldTransfo
   return result;
 }
 
-PeerResult EmbreePeer::traceShadow(const CameraRays& camera, const WorldTransform& transform, const Vec3& sun,
-                                   int threads) const {
+PeerResult EmbreePeer::traceShadow(const CameraRays& camera, const WorldTransform& transform,
+                                   const Vec3& sun, int threads) const {
   const double sunLength = std::sqrt(sun[0] * sun[0] + sun[1] * sun[1] + sun[2] * sun[2]);
   if (!(sunLength > 0) || !std::isfinite(sunLength))
     throw Error(ErrorKind::Usage, "Embree peer: the sun direction must be finite and not zero");

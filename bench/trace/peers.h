@@ -44,9 +44,11 @@ class EmbreePeer {
  public:
   explicit EmbreePeer(const TriangleMesh& mesh);  // world coordinates
   ~EmbreePeer();
-  PeerResult tracePrimary(const CameraRays& camera, const WorldTransform& transform, int threads) const;
+  PeerResult tracePrimary(const CameraRays& camera, const WorldTransform& transform,
+                          int threads) const;
   // Shadow rays (rtcOccluded1) from each primary hit towards `sun`.
-  PeerResult traceShadow(const CameraRays& camera, const WorldTransform& transform, const Vec3& sun, int threads) const;
+  PeerResult traceShadow(const CameraRays& camera, const WorldTransform& transform, const Vec3& sun,
+                         int threads) const;
 
  private:
   struct State;

@@ -47,8 +47,8 @@ struct Frame {
   RenderStats stats;
 };
 
-Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const Scene& scene, int repeat,
-                  Image* keep = nullptr) {
+Frame renderFrame(const Tracer& tracer, const WorldTransform& transform, const Scene& scene,
+                  int repeat, Image* keep = nullptr) {
   Frame best;
   best.seconds = INFINITY;
   for (int i = 0; i < repeat; ++i) {
@@ -73,7 +73,8 @@ RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int th
   PrimaryStats stats;
   const auto start = std::chrono::steady_clock::now();
   tracePrimaryRays(tracer, camera, {0, true, threads}, discard, &stats);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return {seconds, stats.rays, stats.hits};
 }
 
@@ -86,7 +87,8 @@ RaysOnly tracePrimaryOnce(const Tracer& tracer, const CameraRays& camera, int th
 std::string stepsRow(const Tracer& tracer, const CameraRays& camera) {
   struct Hits final : PixelSink {
     std::vector<std::pair<Vec3, RayHit>> found;
-    void beam(int, int, int, int, int, std::span<const Vec3> directions, std::span<const RayHit> hits) override {
+    void beam(int, int, int, int, int, std::span<const Vec3> directions,
+              std::span<const RayHit> hits) override {
       for (size_t i = 0; i < hits.size(); ++i)
         if (hits[i].hit) found.emplace_back(directions[i], hits[i]);
     }
@@ -105,8 +107,8 @@ std::string stepsRow(const Tracer& tracer, const CameraRays& camera) {
       // A batch of one, as the renderer's: it starts in the deepest node
       // that holds its start point, as the beam's rays start in theirs.
       RayHit r;
-      tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(&d, 1)), kNoLimit, 0, b < 0 ? 0 : std::max(0.0, h.t - b),
-                       std::span(&r, 1));
+      tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(&d, 1)), kNoLimit, 0,
+                       b < 0 ? 0 : std::max(0.0, h.t - b), std::span(&r, 1));
       steps += r.steps;
       differ += r.hit != h.hit || r.voxel != h.voxel;
     }
@@ -120,7 +122,8 @@ Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
   Scene scene;
   scene.width = scene.height = o.size;
   scene.threads = o.threads;
-  if (shadows) scene.effects.shadowSun = Vec3{0.3, 1.0, 0.2}, scene.effects.light = *scene.effects.shadowSun;
+  if (shadows)
+    scene.effects.shadowSun = Vec3{0.3, 1.0, 0.2}, scene.effects.light = *scene.effects.shadowSun;
   if (aoSamples > 0) scene.effects.ao = AmbientOcclusion{aoSamples, 8};
   return scene;
 }
@@ -148,7 +151,8 @@ RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Op
   }
   RayRates r;
   r.primary = double(shading.stats.primaryRays) / shading.seconds / 1e6;
-  r.shadow = double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
+  r.shadow =
+      double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
   r.ao = double(ao.stats.aoRays) / std::max(1e-9, ao.seconds - shadows.seconds) / 1e6;
   r.hits = shading.stats.hits;
   return r;
@@ -188,24 +192,27 @@ int run(const Options& o) {
       const RayRates dagRates = measure(*dagTracer, transform, o);
       auto row = [&](const std::string& structure, uint64_t bytes, const RayRates& r) {
         char text[256];
-        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | %.1f | %.1f |\n", grid.c_str(), structure.c_str(),
-                      mega(double(bytes)).c_str(), r.primary, r.shadow, r.ao);
+        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | %.1f | %.1f |\n", grid.c_str(),
+                      structure.c_str(), mega(double(bytes)).c_str(), r.primary, r.shadow, r.ao);
         speedRows += text;
       };
       row("DAG (.svdag)", dagTracer->bytes(), dagRates);
       // The same DAG copied into the tracing layout (DagLayout::Tracing).
       const auto copyStart = std::chrono::steady_clock::now();
       std::unique_ptr<Tracer> copiedTracer = makeDagTracer(dag, DagLayout::Tracing);
-      const double copySeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - copyStart).count();
+      const double copySeconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - copyStart).count();
       const RayRates copiedRates = measure(*copiedTracer, transform, o);
-      row("DAG, tracing layout (copied in " + std::to_string(int(copySeconds * 1000)) + " ms)", copiedTracer->bytes(), copiedRates);
+      row("DAG, tracing layout (copied in " + std::to_string(int(copySeconds * 1000)) + " ms)",
+          copiedTracer->bytes(), copiedRates);
       // Primary rays only, in other ways: each from the eye (no beams), and
       // stopping at cubes one pixel wide (Scene::lodPixels).
       auto primaryRow = [&](const std::string& label, const Scene& scene) {
         const Frame f = renderFrame(*dagTracer, transform, scene, 3);
         char text[256];
-        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | - | - |\n", grid.c_str(), label.c_str(),
-                      mega(double(dagTracer->bytes())).c_str(), double(f.stats.primaryRays) / f.seconds / 1e6);
+        std::snprintf(text, sizeof text, "| %s | %s | %s | %.1f | - | - |\n", grid.c_str(),
+                      label.c_str(), mega(double(dagTracer->bytes())).c_str(),
+                      double(f.stats.primaryRays) / f.seconds / 1e6);
         speedRows += text;
       };
       Scene noBeams = sceneWith(o, false, 0), lod = sceneWith(o, false, 0);
@@ -219,7 +226,8 @@ int run(const Options& o) {
         for (int i = 0; i < 5; ++i) {
           Image picture;
           const bool keep = !o.pictures.empty() && i == 3;
-          const Frame f = renderFrame(*dagTracer, transform, sceneWith(o, i > 0, aoSamples[i]), i < 2 ? 3 : 1, keep ? &picture : nullptr);
+          const Frame f = renderFrame(*dagTracer, transform, sceneWith(o, i > 0, aoSamples[i]),
+                                      i < 2 ? 3 : 1, keep ? &picture : nullptr);
           char text[64];
           std::snprintf(text, sizeof text, " %.0f ms |", f.seconds * 1e3);
           cells += text;
@@ -231,7 +239,8 @@ int run(const Options& o) {
         effectRows += "| " + grid + " |" + cells + "\n";
       }
       // The peers, primary rays from the same camera.
-      const CameraRays camera = cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
+      const CameraRays camera =
+          cameraRays(sceneWith(o, false, 0), transform, framingBox(*dagTracer));
       // The DAG and its peers take turns, best of 9 rounds each: a burst of
       // load on this shared machine then slows one round of all of them,
       // not all the rounds of one.
@@ -249,13 +258,15 @@ int run(const Options& o) {
         keepBest(embreePrimary, embree.tracePrimary(camera, transform, o.threads));
         if (vdb) keepBest(vdbPrimary, vdb->tracePrimary(camera, o.threads));
       }
-      const PeerResult embreeShadow = embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
+      const PeerResult embreeShadow =
+          embree.traceShadow(camera, transform, Vec3{0.3, 1.0, 0.2}, o.threads);
       stepRows += "| " + grid + " |" + stepsRow(*copiedTracer, camera) + "\n";
       const double inPlaceRate = double(inPlaceOnly.rays) / inPlaceOnly.seconds / 1e6;
       const double dagRate = double(dagOnly.rays) / dagOnly.seconds / 1e6;
       const double embreeRate = double(embreePrimary.rays) / embreePrimary.seconds / 1e6;
       const double embreeShadowRate = double(embreeShadow.rays) / embreeShadow.seconds / 1e6;
-      std::string vdbCells = "- (needs the voxels decoded: past this machine's memory) | - |", vdbHits = "-";
+      std::string vdbCells = "- (needs the voxels decoded: past this machine's memory) | - |",
+                  vdbHits = "-";
       if (vdb) {
         const double vdbRate = double(vdbPrimary.rays) / vdbPrimary.seconds / 1e6;
         char cells[128];
@@ -264,9 +275,13 @@ int run(const Options& o) {
         vdbHits = std::to_string(vdbPrimary.hits);
       }
       char text[512];
-      std::snprintf(text, sizeof text, "| %s | %.1f | %.1f | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n", grid.c_str(),
-                    dagRate, inPlaceRate, copiedRates.primary, vdbCells.c_str(), embreeRate, dagRate / embreeRate, copiedRates.shadow, embreeShadowRate,
-                    static_cast<unsigned long long>(dagOnly.hits), vdbHits.c_str(), static_cast<unsigned long long>(embreePrimary.hits));
+      std::snprintf(
+          text, sizeof text,
+          "| %s | %.1f | %.1f | %.1f | %s %.1f | **%.2f×** | %.1f / %.1f | %llu / %s / %llu |\n",
+          grid.c_str(), dagRate, inPlaceRate, copiedRates.primary, vdbCells.c_str(), embreeRate,
+          dagRate / embreeRate, copiedRates.shadow, embreeShadowRate,
+          static_cast<unsigned long long>(dagOnly.hits), vdbHits.c_str(),
+          static_cast<unsigned long long>(embreePrimary.hits));
       peerRows += text;
       // The seed's SVO encodings, from the same voxels, last, with the
       // tracing layout's copy let go: the tree expanded from the DAG (no
@@ -276,17 +291,27 @@ int run(const Options& o) {
       if (depth <= o.svoMaxDepth) {
         const TreeCounts counts = countTree(dag);
         double interior = 0;
-        for (size_t l = 0; l + 1 < counts.svoNodesPerLevel.size(); ++l) interior += double(counts.svoNodesPerLevel[l]);
+        for (size_t l = 0; l + 1 < counts.svoNodesPerLevel.size(); ++l)
+          interior += double(counts.svoNodesPerLevel[l]);
         const double leaves = double(counts.svoNodesPerLevel.back());
         const double treeBytes = 8 * interior + 8 * leaves;  // SvoNode and brick
         const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
-        auto encodedBytes = [&](Encoding e) { return double(svoEncodingBytes(e, uint64_t(interior), uint64_t(leaves))); };
-        auto fits = [&](Encoding e) { return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.7 * memory; };
-        const Svo svo = fits(Encoding::BreadthFirstSvo) ? svoOfDag(dag) : Svo{};  // the smallest: if it does not fit, none does
-        for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
+        auto encodedBytes = [&](Encoding e) {
+          return double(svoEncodingBytes(e, uint64_t(interior), uint64_t(leaves)));
+        };
+        auto fits = [&](Encoding e) {
+          return treeBytes + encodedBytes(e) + double(dagTracer->bytes()) <= 0.7 * memory;
+        };
+        const Svo svo = fits(Encoding::BreadthFirstSvo)
+                            ? svoOfDag(dag)
+                            : Svo{};  // the smallest: if it does not fit, none does
+        for (Encoding e :
+             {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo}) {
           if (!fits(e)) {
-            speedRows += "| " + grid + " | " + encodingName(e) + " | " + mega(encodedBytes(e)) + " (and " + mega(treeBytes) +
-                         " for the tree it is encoded from: past this machine's memory) | - | - | - |\n";
+            speedRows +=
+                "| " + grid + " | " + encodingName(e) + " | " + mega(encodedBytes(e)) + " (and " +
+                mega(treeBytes) +
+                " for the tree it is encoded from: past this machine's memory) | - | - | - |\n";
             continue;
           }
           std::vector<uint8_t> bytes = e == Encoding::PointerSvo       ? encodePointerSvo(svo)
@@ -296,27 +321,49 @@ int run(const Options& o) {
           row(encodingName(e), tracer->bytes(), measure(*tracer, transform, o));
         }
       }
-      std::fprintf(stderr, "%s%s", speedRows.c_str(), text);  // so far, in case a later size does not fit
+      std::fprintf(stderr, "%s%s", speedRows.c_str(),
+                   text);  // so far, in case a later size does not fit
     }
   }
   std::printf("## Rays per second on %d threads, %dx%d\n\n", o.threads, o.size, o.size);
-  std::printf("Mrays/s. Primary: the shading-only frame; shadow and AO (16 samples, radius 8 voxels): the time they add to it.\n\n");
-  std::printf("| scan | grid | structure | bytes traced | primary | shadow | AO |\n|---|---|---|---|---|---|---|\n%s\n", speedRows.c_str());
+  std::printf(
+      "Mrays/s. Primary: the shading-only frame; shadow and AO (16 samples, radius 8 voxels): the "
+      "time they add to it.\n\n");
+  std::printf(
+      "| scan | grid | structure | bytes traced | primary | shadow | AO "
+      "|\n|---|---|---|---|---|---|---|\n%s\n",
+      speedRows.c_str());
   std::printf("## Against OpenVDB and Embree (primary rays, same camera)\n\n");
-  std::printf("Mrays/s, all three traced the same way: camera rays and their hits, no shading or image (the DAG through\n"
-              "`tracePrimaryRays`, with its beams). \"DAG\" is the tracing layout, the ratios are its; \"in place\" traces the\n"
-              "memory-mapped .svdag; \"frame\" is the tracing layout's whole shading-only frame of the first table. Shadow\n"
-              "rays are the renderer's.\n\n");
-  std::printf("| scan | grid | DAG Mrays/s | in place | frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
-              "|---|---|---|---|---|---|---|---|---|---|---|\n%s\n", peerRows.c_str());
+  std::printf(
+      "Mrays/s, all three traced the same way: camera rays and their hits, no shading or image "
+      "(the DAG through\n"
+      "`tracePrimaryRays`, with its beams). \"DAG\" is the tracing layout, the ratios are its; "
+      "\"in place\" traces the\n"
+      "memory-mapped .svdag; \"frame\" is the tracing layout's whole shading-only frame of the "
+      "first table. Shadow\n"
+      "rays are the renderer's.\n\n");
+  std::printf(
+      "| scan | grid | DAG Mrays/s | in place | frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ "
+      "Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|\n%s\n",
+      peerRows.c_str());
   std::printf("## What each effect costs (DAG, time per frame)\n\n");
-  std::printf("| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 |\n|---|---|---|---|---|---|---|\n%s\n", effectRows.c_str());
+  std::printf(
+      "| scan | grid | shading only | + shadows | + AO 4 | + AO 16 | + AO 64 "
+      "|\n|---|---|---|---|---|---|---|\n%s\n",
+      effectRows.c_str());
   std::printf("## Steps per primary hit, and what a tighter start would save\n\n");
-  std::printf("The tracing layout's primary rays that hit: their steps as the renderer traces them (from the beam's bound),\n"
-              "from the eye, and from a start only an oracle knows, 256, 64 or 16 voxels before each ray's own hit. The\n"
-              "last column counts hits that came out different (none should).\n\n");
-  std::printf("| scan | grid | from the beam's bound | from the eye | 256 before the hit | 64 before | 16 before | hits that differ |\n"
-              "|---|---|---|---|---|---|---|---|\n%s", stepRows.c_str());
+  std::printf(
+      "The tracing layout's primary rays that hit: their steps as the renderer traces them (from "
+      "the beam's bound),\n"
+      "from the eye, and from a start only an oracle knows, 256, 64 or 16 voxels before each ray's "
+      "own hit. The\n"
+      "last column counts hits that came out different (none should).\n\n");
+  std::printf(
+      "| scan | grid | from the beam's bound | from the eye | 256 before the hit | 64 before | 16 "
+      "before | hits that differ |\n"
+      "|---|---|---|---|---|---|---|---|\n%s",
+      stepRows.c_str());
   return 0;
 }
 
@@ -331,14 +378,22 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--depths") o.depths = svodag::bench::parseDepthList(value());
-    else if (a == "--cache") o.cache = value();
-    else if (a == "--pictures") o.pictures = value();
-    else if (a == "--size") o.size = std::stoi(value());
-    else if (a == "--threads") o.threads = std::stoi(value());
-    else if (a == "--svo-max-depth") o.svoMaxDepth = std::stoi(value());
-    else if (a == "--vdb-max-depth") o.vdbMaxDepth = std::stoi(value());
-    else o.scans.push_back(a);
+    if (a == "--depths")
+      o.depths = svodag::bench::parseDepthList(value());
+    else if (a == "--cache")
+      o.cache = value();
+    else if (a == "--pictures")
+      o.pictures = value();
+    else if (a == "--size")
+      o.size = std::stoi(value());
+    else if (a == "--threads")
+      o.threads = std::stoi(value());
+    else if (a == "--svo-max-depth")
+      o.svoMaxDepth = std::stoi(value());
+    else if (a == "--vdb-max-depth")
+      o.vdbMaxDepth = std::stoi(value());
+    else
+      o.scans.push_back(a);
   }
   try {
     return svodag::bench::run(o);

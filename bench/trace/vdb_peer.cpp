@@ -62,7 +62,8 @@ bool firstActiveVoxel(Intersector& intersector, Accessor& accessor, const IndexR
 
 struct VdbPeer::State {
   Grid::Ptr grid;
-  std::unique_ptr<Intersector> intersector;  // null when there are no voxels (OpenVDB refuses an empty grid)
+  std::unique_ptr<Intersector>
+      intersector;  // null when there are no voxels (OpenVDB refuses an empty grid)
   double buildSeconds = 0;
 };
 
@@ -73,12 +74,14 @@ VdbPeer::VdbPeer(const VoxelSet& voxels) : state_(std::make_unique<State>()) {
   // (and bounding box): what a user of OpenVDB pays before the first ray.
   const auto start = std::chrono::steady_clock::now();
   s.grid = Grid::create(false);  // identity transform: index space is our voxel space
-  activateVoxels(*s.grid, voxels);  // active = set; the values stay false, the intersector reads the topology
+  activateVoxels(
+      *s.grid, voxels);  // active = set; the values stay false, the intersector reads the topology
   if (!s.grid->empty()) {
     try {
       s.intersector = std::make_unique<Intersector>(*s.grid);
     } catch (const openvdb::Exception& e) {
-      throw Error(ErrorKind::Usage, std::string("OpenVDB peer: cannot make the ray intersector: ") + e.what());
+      throw Error(ErrorKind::Usage,
+                  std::string("OpenVDB peer: cannot make the ray intersector: ") + e.what());
     }
   }
   s.buildSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -57,8 +57,8 @@ struct Run {
 
 // One thread, the grid fitted to the mesh's bounds as in a build; the best
 // of `repeat` in CPU seconds, which a loaded machine disturbs less than wall time.
-Run voxelizeAlone(const TriangleMesh& mesh, int depth, int repeat, VoxelMode mode = VoxelMode::Conservative,
-                  Fill fill = Fill::Surface) {
+Run voxelizeAlone(const TriangleMesh& mesh, int depth, int repeat,
+                  VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface) {
   const WorldTransform transform = fitGrid(meshBounds(mesh, "shape"), depth, "shape");
   Run run;
   run.seconds = 1e300;
@@ -82,14 +82,19 @@ TriangleMesh turned(TriangleMesh mesh, double radians) {
 void cubeRows(const std::vector<int>& depths, int repeat) {
   const TriangleMesh cube = svodag::testing::box({0, 0, 0}, {1, 1, 1});
   const TriangleMesh tilted = turned(cube, 0.01);
-  std::printf("| depth | axis-aligned voxels | exact of candidates | axis-aligned, s | turned voxels | exact of candidates "
-              "| turned, s | axis-aligned / turned |\n|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf(
+      "| depth | axis-aligned voxels | exact of candidates | axis-aligned, s | turned voxels | "
+      "exact of candidates "
+      "| turned, s | axis-aligned / turned |\n|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (int depth : depths) {
-    const Run flat = voxelizeAlone(cube, depth, repeat), turn = voxelizeAlone(tilted, depth, repeat);
-    std::printf("| %d | %llu | %llu of %llu | %.3f | %llu | %llu of %llu | %.3f | %.2f× |\n", depth, (unsigned long long)flat.voxels,
-                (unsigned long long)flat.stats.exactTests, (unsigned long long)flat.stats.candidatePairs, flat.seconds,
+    const Run flat = voxelizeAlone(cube, depth, repeat),
+              turn = voxelizeAlone(tilted, depth, repeat);
+    std::printf("| %d | %llu | %llu of %llu | %.3f | %llu | %llu of %llu | %.3f | %.2f× |\n", depth,
+                (unsigned long long)flat.voxels, (unsigned long long)flat.stats.exactTests,
+                (unsigned long long)flat.stats.candidatePairs, flat.seconds,
                 (unsigned long long)turn.voxels, (unsigned long long)turn.stats.exactTests,
-                (unsigned long long)turn.stats.candidatePairs, turn.seconds, flat.seconds / turn.seconds);
+                (unsigned long long)turn.stats.candidatePairs, turn.seconds,
+                flat.seconds / turn.seconds);
     std::fflush(stdout);
   }
 }
@@ -100,18 +105,26 @@ void sliverRows(const std::vector<int>& depths, int repeat) {
   // on the lattice's corners both send to the oracle) and is about two voxels
   // wide, so it has about as many voxels.
   const TriangleMesh sliver{{{0, 0, 0}, {1, 1, 1}, {0.5, 0.5, 0.5 + 1e-11}}, {{0, 1, 2}}};
-  std::printf("| depth | sliver voxels | candidates | exact | sliver, s | candidates / voxel | normal voxels | candidates "
-              "| exact | normal, s | ns per voxel: sliver, normal |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf(
+      "| depth | sliver voxels | candidates | exact | sliver, s | candidates / voxel | normal "
+      "voxels | candidates "
+      "| exact | normal, s | ns per voxel: sliver, normal "
+      "|\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (int depth : depths) {
     const double voxel = std::ldexp(1.0, -depth);
-    const TriangleMesh normal{{{0, 0, 0}, {1, 1, 1}, {0.5 + 0.31 * voxel, 0.5 - 1.73 * voxel, 0.5 + 1.91 * voxel}}, {{0, 1, 2}}};
-    const Run thin = voxelizeAlone(sliver, depth, repeat), wide = voxelizeAlone(normal, depth, repeat);
-    std::printf("| %d | %llu | %llu | %llu | %.3f | %.2f | %llu | %llu | %llu | %.3f | %.0f, %.0f |\n", depth,
-                (unsigned long long)thin.voxels, (unsigned long long)thin.stats.candidatePairs,
-                (unsigned long long)thin.stats.exactTests, thin.seconds, double(thin.stats.candidatePairs) / double(thin.voxels),
-                (unsigned long long)wide.voxels, (unsigned long long)wide.stats.candidatePairs,
-                (unsigned long long)wide.stats.exactTests, wide.seconds, thin.seconds / double(thin.voxels) * 1e9,
-                wide.seconds / double(wide.voxels) * 1e9);
+    const TriangleMesh normal{
+        {{0, 0, 0}, {1, 1, 1}, {0.5 + 0.31 * voxel, 0.5 - 1.73 * voxel, 0.5 + 1.91 * voxel}},
+        {{0, 1, 2}}};
+    const Run thin = voxelizeAlone(sliver, depth, repeat),
+              wide = voxelizeAlone(normal, depth, repeat);
+    std::printf(
+        "| %d | %llu | %llu | %llu | %.3f | %.2f | %llu | %llu | %llu | %.3f | %.0f, %.0f |\n",
+        depth, (unsigned long long)thin.voxels, (unsigned long long)thin.stats.candidatePairs,
+        (unsigned long long)thin.stats.exactTests, thin.seconds,
+        double(thin.stats.candidatePairs) / double(thin.voxels), (unsigned long long)wide.voxels,
+        (unsigned long long)wide.stats.candidatePairs, (unsigned long long)wide.stats.exactTests,
+        wide.seconds, thin.seconds / double(thin.voxels) * 1e9,
+        wide.seconds / double(wide.voxels) * 1e9);
     std::fflush(stdout);
   }
 }
@@ -133,16 +146,20 @@ void sliverModeRows(const std::vector<int>& depths, int repeat) {
                {"sample", VoxelMode::Sample, Fill::Surface, &alongZ},
                {"solid (off along x)", VoxelMode::Conservative, Fill::Solid, &alongX},
                {"exact", VoxelMode::Exact, Fill::Surface, &alongZ}};
-  std::printf("| mode | depth | voxels | candidates | exact | candidates / touched voxel | s | ns per touched voxel |\n"
-              "|---|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf(
+      "| mode | depth | voxels | candidates | exact | candidates / touched voxel | s | ns per "
+      "touched voxel |\n"
+      "|---|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const auto& m : modes)
     for (int depth : depths) {
       // The voxels the triangle touches (conservative's): the yardstick for every mode's work.
       const uint64_t touched = voxelizeAlone(*m.mesh, depth, 1).voxels;
       const Run run = voxelizeAlone(*m.mesh, depth, repeat, m.mode, m.fill);
-      std::printf("| %s | %d | %llu | %llu | %llu | %.2f | %.3f | %.0f |\n", m.name, depth, (unsigned long long)run.voxels,
-                  (unsigned long long)run.stats.candidatePairs, (unsigned long long)run.stats.exactTests,
-                  double(run.stats.candidatePairs) / double(touched), run.seconds, run.seconds / double(touched) * 1e9);
+      std::printf("| %s | %d | %llu | %llu | %llu | %.2f | %.3f | %.0f |\n", m.name, depth,
+                  (unsigned long long)run.voxels, (unsigned long long)run.stats.candidatePairs,
+                  (unsigned long long)run.stats.exactTests,
+                  double(run.stats.candidatePairs) / double(touched), run.seconds,
+                  run.seconds / double(touched) * 1e9);
       std::fflush(stdout);
     }
 }
@@ -181,8 +198,11 @@ int main(int argc, char** argv) {
     return 0;
   }
   openvdb::initialize();
-  std::printf("| scan | depth | triangles | svodag voxels | svodag 1 thread, s | svodag 2 threads, s | svodag voxels/s (2 threads) "
-              "| exact fallbacks | OpenVDB meshToVolume, s | OpenVDB active voxels | OpenVDB / svodag (2 threads) |\n");
+  std::printf(
+      "| scan | depth | triangles | svodag voxels | svodag 1 thread, s | svodag 2 threads, s | "
+      "svodag voxels/s (2 threads) "
+      "| exact fallbacks | OpenVDB meshToVolume, s | OpenVDB active voxels | OpenVDB / svodag (2 "
+      "threads) |\n");
   std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const std::string& path : meshes) {
     const TriangleMesh mesh = readMesh(path);
@@ -203,12 +223,23 @@ int main(int argc, char** argv) {
 
       VoxelizeStats stats;
       uint64_t voxels = 0;
-      const double one = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 1).voxelCount(); });
-      const double two = bestOf(repeat, [&] { voxels = voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 2).voxelCount(); });
+      const double one = bestOf(repeat, [&] {
+        voxels =
+            voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 1)
+                .voxelCount();
+      });
+      const double two = bestOf(repeat, [&] {
+        voxels =
+            voxelizeMesh(mesh, transform, depth, VoxelMode::Conservative, Fill::Surface, &stats, 2)
+                .voxelCount();
+      });
       // OpenVDB runs in a child process with a memory cap: at 8192^3 its
       // narrow band needs more than this machine has, and the table says so.
       const auto identity = openvdb::math::Transform::createLinearTransform(1.0);
-      struct { double seconds; uint64_t active; } vdb{-1, 0};
+      struct {
+        double seconds;
+        uint64_t active;
+      } vdb{-1, 0};
       int channel[2];
       if (pipe(channel) != 0) return 1;
       const pid_t child = peer ? fork() : -1;
@@ -218,7 +249,8 @@ int main(int argc, char** argv) {
         setrlimit(RLIMIT_AS, &cap);
         try {
           vdb.seconds = bestOf(1, [&] {  // 20x slower than svodag: one run is enough
-            auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*identity, points, triangles, {}, 1.0f);
+            auto grid = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(
+                *identity, points, triangles, {}, 1.0f);
             vdb.active = grid->activeVoxelCount();
           });
         } catch (...) {
@@ -228,7 +260,8 @@ int main(int argc, char** argv) {
         _exit(0);
       }
       close(channel[1]);
-      if (read(channel[0], &vdb, sizeof vdb) != sizeof vdb) vdb.seconds = -1;  // killed: out of memory
+      if (read(channel[0], &vdb, sizeof vdb) != sizeof vdb)
+        vdb.seconds = -1;  // killed: out of memory
       close(channel[0]);
       if (child > 0) waitpid(child, nullptr, 0);
       char vdbTime[64], vdbActive[64], ratio[64];
@@ -241,14 +274,16 @@ int main(int argc, char** argv) {
         std::snprintf(vdbActive, sizeof vdbActive, "%llu", (unsigned long long)vdb.active);
         std::snprintf(ratio, sizeof ratio, "%.1f×", vdb.seconds / two);
       } else {
-        std::snprintf(vdbTime, sizeof vdbTime, "out of memory (> %llu GiB)", (unsigned long long)(kOpenVdbMemoryCap >> 30));
+        std::snprintf(vdbTime, sizeof vdbTime, "out of memory (> %llu GiB)",
+                      (unsigned long long)(kOpenVdbMemoryCap >> 30));
         std::snprintf(vdbActive, sizeof vdbActive, "—");
         std::snprintf(ratio, sizeof ratio, "—");
       }
       std::printf("| %s | %d | %zu | %llu | %.3f | %.3f | %.1f M | %llu of %llu | %s | %s | %s |\n",
-                  std::filesystem::path(path).stem().c_str(), depth, mesh.triangles.size(), (unsigned long long)voxels, one, two,
-                  double(voxels) / two / 1e6, (unsigned long long)stats.exactTests, (unsigned long long)stats.candidatePairs, vdbTime,
-                  vdbActive, ratio);
+                  std::filesystem::path(path).stem().c_str(), depth, mesh.triangles.size(),
+                  (unsigned long long)voxels, one, two, double(voxels) / two / 1e6,
+                  (unsigned long long)stats.exactTests, (unsigned long long)stats.candidatePairs,
+                  vdbTime, vdbActive, ratio);
       std::fflush(stdout);
     }
   }

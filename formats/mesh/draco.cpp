@@ -23,16 +23,21 @@ DecodedDraco decodeDraco(const MeshSource& source) {
   buffer.Init(file.begin(), file.size());
   const auto type = draco::Decoder::GetEncodedGeometryType(&buffer);
   if (!type.ok()) throwInputError(path + ": not a Draco file: " + type.status().error_msg_string());
-  if (type.value() == draco::POINT_CLOUD) throwInputError(path + ": a Draco point cloud, not a mesh");
-  if (type.value() != draco::TRIANGULAR_MESH) throwInputError(path + ": not a Draco mesh (unknown geometry type)");
+  if (type.value() == draco::POINT_CLOUD)
+    throwInputError(path + ": a Draco point cloud, not a mesh");
+  if (type.value() != draco::TRIANGULAR_MESH)
+    throwInputError(path + ": not a Draco mesh (unknown geometry type)");
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
   file.throwIfChanged();  // decoded from zero pages: not the file's content
-  if (!decoded.ok()) throwInputError(path + ": cannot decode the Draco mesh: " + decoded.status().error_msg_string());
+  if (!decoded.ok())
+    throwInputError(path +
+                    ": cannot decode the Draco mesh: " + decoded.status().error_msg_string());
   DecodedDraco result;
   result.mesh = std::move(decoded).value();
   result.positions = result.mesh->GetNamedAttribute(draco::GeometryAttribute::POSITION);
-  if (result.positions == nullptr) throwInputError(path + ": the Draco mesh has no position attribute");
+  if (result.positions == nullptr)
+    throwInputError(path + ": the Draco mesh has no position attribute");
   return result;
 }
 
@@ -43,22 +48,25 @@ PointFault positionOf(const DecodedDraco& d, uint32_t point, Point3& p) {
   p = {0, 0, 0};
   // False for a data type libdraco cannot convert, or a value past the end of
   // the attribute's buffer.
-  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3, p.data()))
+  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3,
+                                         p.data()))
     return PointFault::Unreadable;
   return isFinite(p) ? PointFault::None : PointFault::NotFinite;
 }
 
 [[noreturn]] void badPoint(const std::string& path, uint32_t point, PointFault fault) {
   throwInputError(path + ": vertex " + std::to_string(point) + ": " +
-                  (fault == PointFault::Unreadable
-                       ? "its position cannot be read (the position attribute has no such value, or a data type "
-                         "that does not convert to numbers)"
-                       : "NaN or infinite coordinate"));
+                  (fault == PointFault::Unreadable ? "its position cannot be read (the position "
+                                                     "attribute has no such value, or a data type "
+                                                     "that does not convert to numbers)"
+                                                   : "NaN or infinite coordinate"));
 }
 
-[[noreturn]] void badIndex(const std::string& path, uint32_t face, uint32_t point, uint32_t points) {
-  throwInputError(path + ": face " + std::to_string(face) + ": vertex index " + std::to_string(point) + " out of range (" +
-                  std::to_string(points) + " vertices)");
+[[noreturn]] void badIndex(const std::string& path, uint32_t face, uint32_t point,
+                           uint32_t points) {
+  throwInputError(path + ": face " + std::to_string(face) + ": vertex index " +
+                  std::to_string(point) + " out of range (" + std::to_string(points) +
+                  " vertices)");
 }
 
 class DracoTriangleStream final : public TriangleStream {
@@ -87,14 +95,17 @@ class DracoTriangleStream final : public TriangleStream {
         if (point >= points) {
           if (!skipBad_) badIndex(path(), face_, point, points);
           good = false;
-        } else if (const PointFault fault = positionOf(decoded_, point, t.v[k]); fault != PointFault::None) {
+        } else if (const PointFault fault = positionOf(decoded_, point, t.v[k]);
+                   fault != PointFault::None) {
           if (!skipBad_) badPoint(path(), point, fault);
           good = false;
         }
       }
       ++face_;
-      if (good) out.push_back(t);
-      else ++skipped_;
+      if (good)
+        out.push_back(t);
+      else
+        ++skipped_;
     }
     return out.size();
   }
@@ -110,7 +121,8 @@ class DracoTriangleStream final : public TriangleStream {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source,
+                                                const ReadOptions& options) {
   return std::make_unique<DracoTriangleStream>(source, options);
 }
 
@@ -120,7 +132,8 @@ TriangleMesh readDraco(const std::string& path) {
   const uint32_t points = decoded.mesh->num_points();
   mesh.vertices.resize(points);
   for (uint32_t i = 0; i < points; ++i)
-    if (const PointFault fault = positionOf(decoded, i, mesh.vertices[i]); fault != PointFault::None)
+    if (const PointFault fault = positionOf(decoded, i, mesh.vertices[i]);
+        fault != PointFault::None)
       badPoint(path, i, fault);
   mesh.triangles.reserve(decoded.mesh->num_faces());
   for (uint32_t f = 0; f < decoded.mesh->num_faces(); ++f) {

@@ -32,11 +32,12 @@ int64_t resolveIndex(IndexedMeshParser::Indexing indexing, int64_t written, uint
 // an error, or under skipBad becomes kBad so that the triangles using it are
 // dropped. False when the polygon has too few vertices to make any triangle
 // (only under skipBad).
-bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>& written, uint64_t count,
-                    bool skipBad, std::vector<int64_t>& resolved) {
+bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>& written,
+                    uint64_t count, bool skipBad, std::vector<int64_t>& resolved) {
   if (written.size() < 3) {
     if (skipBad) return false;
-    throwInputError(parser.place() + ": " + std::to_string(written.size()) + " vertices, a face needs 3");
+    throwInputError(parser.place() + ": " + std::to_string(written.size()) +
+                    " vertices, a face needs 3");
   }
   resolved.resize(written.size());
   for (size_t k = 0; k < written.size(); ++k) {
@@ -47,8 +48,8 @@ bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>&
 }
 
 // The same for a strip, whose -1 entries are restarts.
-void resolveStrip(const IndexedMeshParser& parser, const std::vector<int64_t>& written, uint64_t count, bool skipBad,
-                  std::vector<int64_t>& resolved) {
+void resolveStrip(const IndexedMeshParser& parser, const std::vector<int64_t>& written,
+                  uint64_t count, bool skipBad, std::vector<int64_t>& resolved) {
   resolved.resize(written.size());
   for (size_t k = 0; k < written.size(); ++k) {
     resolved[k] = written[k] == -1 ? kRestart : resolveIndex(parser.indexing(), written[k], count);
@@ -77,12 +78,14 @@ class FaceTriangles {
     for (int64_t index : resolved)
       if (index == kBad) return;  // under skipBad: the fan, less the triangles of the bad index
     triangulatePolygon(
-        resolved.size(), [&](uint64_t k) -> const Point3& { return vertexAt(static_cast<uint64_t>(resolved[k])); },
+        resolved.size(),
+        [&](uint64_t k) -> const Point3& { return vertexAt(static_cast<uint64_t>(resolved[k])); },
         split_);
     if (split_.tooLarge)
       throwInputError(parser.place() + ": a concave polygon of " + std::to_string(resolved.size()) +
-                      " vertices, too large to triangulate (at most " + std::to_string(kMaxEarClipCorners) +
-                      " vertices, and " + std::to_string(kMaxEarClipWork) + " steps)");
+                      " vertices, too large to triangulate (at most " +
+                      std::to_string(kMaxEarClipCorners) + " vertices, and " +
+                      std::to_string(kMaxEarClipWork) + " steps)");
     nonPlanar_.note(split_.nonPlanar, parser);
     selfIntersecting_.note(split_.selfIntersecting, parser);
   }
@@ -117,9 +120,14 @@ class FaceTriangles {
   void addWarnings(const std::string& path, std::vector<std::string>& out) const {
     std::ostringstream tolerance;
     tolerance << kNonPlanarTolerance;
-    nonPlanar_.report(path, "not planar (a corner is off their plane by more than " + tolerance.str() +
-                                " of their size): each is split as its fan or its ears, which is a guess at the surface", out);
-    selfIntersecting_.report(path, "self-intersecting outlines: triangulated anyway, and may cover area outside them", out);
+    nonPlanar_.report(path,
+                      "not planar (a corner is off their plane by more than " + tolerance.str() +
+                          " of their size): each is split as its fan or its ears, which is a guess "
+                          "at the surface",
+                      out);
+    selfIntersecting_.report(
+        path, "self-intersecting outlines: triangulated anyway, and may cover area outside them",
+        out);
   }
 
  private:
@@ -146,9 +154,11 @@ class FaceTriangles {
     void note(bool doubted, const IndexedMeshParser& parser) {
       if (doubted && count++ == 0) first = parser.place();
     }
-    void report(const std::string& path, const std::string& what, std::vector<std::string>& out) const {
+    void report(const std::string& path, const std::string& what,
+                std::vector<std::string>& out) const {
       if (count > 0)
-        out.push_back(path + ": " + std::to_string(count) + (count == 1 ? " polygon is " : " polygons are ") + what +
+        out.push_back(path + ": " + std::to_string(count) +
+                      (count == 1 ? " polygon is " : " polygons are ") + what +
                       " (the first: " + first + ")");
     }
   };
@@ -163,7 +173,8 @@ class FaceTriangles {
 
 class IndexedTriangleStream final : public TriangleStream {
  public:
-  IndexedTriangleStream(const std::string& path, std::unique_ptr<IndexedMeshParser> parser, const ReadOptions& options)
+  IndexedTriangleStream(const std::string& path, std::unique_ptr<IndexedMeshParser> parser,
+                        const ReadOptions& options)
       : TriangleStream(path),
         parser_(std::move(parser)),
         skipBad_(options.skipBad),
@@ -223,7 +234,8 @@ class IndexedTriangleStream final : public TriangleStream {
       ++skipped_;
       return;
     }
-    const Triangle triangle{{vertices_[static_cast<uint64_t>(t[0])], vertices_[static_cast<uint64_t>(t[1])],
+    const Triangle triangle{{vertices_[static_cast<uint64_t>(t[0])],
+                             vertices_[static_cast<uint64_t>(t[1])],
                              vertices_[static_cast<uint64_t>(t[2])]}};
     if (skipBad_ && !isFinite(triangle)) {
       ++skipped_;
@@ -250,7 +262,8 @@ std::unique_ptr<TriangleStream> makeIndexedTriangleStream(const std::string& pat
   return std::make_unique<IndexedTriangleStream>(path, std::move(parser), options);
 }
 
-TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path, std::vector<std::string>* warnings) {
+TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path,
+                                std::vector<std::string>* warnings) {
   TriangleMesh mesh;
   mesh.vertices.reserve(parser.vertexCountHint());
   Point3 vertex;
@@ -262,7 +275,8 @@ TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& pa
       case IndexedMeshParser::Item::Vertex:
         if (!isFinite(vertex)) rejectVertex(parser);
         if (mesh.vertices.size() == std::numeric_limits<uint32_t>::max())
-          throwInputError(parser.place() + ": more than 2^32 - 1 vertices (an indexed mesh has 32-bit indices)");
+          throwInputError(parser.place() +
+                          ": more than 2^32 - 1 vertices (an indexed mesh has 32-bit indices)");
         mesh.vertices.push_back(vertex);
         continue;
       case IndexedMeshParser::Item::Polygon:
@@ -281,7 +295,8 @@ TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& pa
         return mesh;
     }
     for (std::array<int64_t, 3> t; face.next(t);)
-      mesh.triangles.push_back({static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]), static_cast<uint32_t>(t[2])});
+      mesh.triangles.push_back(
+          {static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]), static_cast<uint32_t>(t[2])});
   }
 }
 

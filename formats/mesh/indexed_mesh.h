@@ -22,8 +22,8 @@ class IndexedMeshParser {
   enum class Item { Vertex, Polygon, Strip, End };
   // How a polygon's written indices name vertices.
   enum class Indexing {
-    FromZero,        // PLY, OFF
-    FromOneOrBack,   // OBJ: 1 is the first vertex, -1 the latest one
+    FromZero,       // PLY, OFF
+    FromOneOrBack,  // OBJ: 1 is the first vertex, -1 the latest one
   };
 
   virtual ~IndexedMeshParser() = default;
@@ -56,6 +56,7 @@ std::unique_ptr<TriangleStream> makeIndexedTriangleStream(const std::string& pat
 
 // The whole mesh, strictly (any bad vertex or polygon is an error); with
 // `warnings`, the stream's warnings appended there.
-TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path, std::vector<std::string>* warnings);
+TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path,
+                                std::vector<std::string>* warnings);
 
 }  // namespace svodag

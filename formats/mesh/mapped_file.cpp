@@ -47,9 +47,11 @@ void MappedFile::map(int fd, const std::string& path) {
 void MappedFile::release(const char* p) {
   const uint64_t page = static_cast<uint64_t>(::sysconf(_SC_PAGESIZE));
   const uint64_t upTo = static_cast<uint64_t>(p - data_) / page * page;
-  if (upTo > released_) ::madvise(const_cast<char*>(data_) + released_, upTo - released_, MADV_DONTNEED);
+  if (upTo > released_)
+    ::madvise(const_cast<char*>(data_) + released_, upTo - released_, MADV_DONTNEED);
   released_ = upTo;
-  mapping_.throwIfChanged();  // now and then, the file system's word too (a rewrite of the same size)
+  mapping_
+      .throwIfChanged();  // now and then, the file system's word too (a rewrite of the same size)
 }
 
 }  // namespace svodag

@@ -21,8 +21,10 @@
 namespace svodag::test {
 
 // Coordinates exact in float, so every format carries them unchanged.
-inline const std::vector<Point3> kVertices = {{0, 0, 0}, {1, 0, 0}, {1, 1.75, 0}, {-2.5, 1, 0.25}, {0.5, 0.5, 3}};
-inline const std::vector<std::vector<uint32_t>> kPolygons = {{0, 1, 2, 3}, {0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}};
+inline const std::vector<Point3> kVertices = {
+    {0, 0, 0}, {1, 0, 0}, {1, 1.75, 0}, {-2.5, 1, 0.25}, {0.5, 0.5, 3}};
+inline const std::vector<std::vector<uint32_t>> kPolygons = {
+    {0, 1, 2, 3}, {0, 1, 4}, {1, 2, 4}, {2, 3, 4}, {3, 0, 4}};
 
 using FlatTriangle = std::array<double, 9>;
 
@@ -30,7 +32,8 @@ using FlatTriangle = std::array<double, 9>;
 // the body that ASCII PLY and OFF share.
 inline std::string referenceBody() {
   std::string s;
-  for (const Point3& v : kVertices) s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const Point3& v : kVertices)
+    s += std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
   for (const auto& p : kPolygons) {
     s += std::to_string(p.size());
     for (uint32_t i : p) s += " " + std::to_string(i);
@@ -42,14 +45,18 @@ inline std::string referenceBody() {
 // The reference mesh as ASCII PLY.
 inline std::string referencePly() {
   return "ply\nformat ascii 1.0\nelement vertex " + std::to_string(kVertices.size()) +
-         "\nproperty float x\nproperty float y\nproperty float z\nelement face " + std::to_string(kPolygons.size()) +
+         "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
+         std::to_string(kPolygons.size()) +
          "\nproperty list uchar int vertex_indices\nend_header\n" + referenceBody();
 }
 
 // Vertices and polygons (0-based) as OBJ.
-inline std::string objOf(const std::vector<Point3>& vertices, const std::vector<std::vector<uint32_t>>& faces) {
+inline std::string objOf(const std::vector<Point3>& vertices,
+                         const std::vector<std::vector<uint32_t>>& faces) {
   std::string s;
-  for (const Point3& v : vertices) s += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) + "\n";
+  for (const Point3& v : vertices)
+    s += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) +
+         "\n";
   for (const auto& f : faces) {
     s += "f";
     for (uint32_t i : f) s += " " + std::to_string(i + 1);
@@ -75,13 +82,15 @@ inline std::vector<FlatTriangle> flat(const std::vector<Triangle>& triangles) {
 inline std::vector<Triangle> referenceTriangles() {
   std::vector<Triangle> out;
   for (const auto& p : kPolygons)
-    for (size_t k = 1; k + 1 < p.size(); ++k) out.push_back({{kVertices[p[0]], kVertices[p[k]], kVertices[p[k + 1]]}});
+    for (size_t k = 1; k + 1 < p.size(); ++k)
+      out.push_back({{kVertices[p[0]], kVertices[p[k]], kVertices[p[k + 1]]}});
   return out;
 }
 
 inline std::vector<Triangle> trianglesOf(const TriangleMesh& mesh) {
   std::vector<Triangle> out;
-  for (const auto& t : mesh.triangles) out.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
+  for (const auto& t : mesh.triangles)
+    out.push_back({{mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]}});
   return out;
 }
 
@@ -91,7 +100,8 @@ inline std::vector<FlatTriangle> canonical(const std::vector<Triangle>& triangle
   std::vector<FlatTriangle> out;
   for (const Triangle& t : triangles) {
     FlatTriangle best = flat(t);
-    for (int r = 1; r < 3; ++r) best = std::min(best, flat(Triangle{{t.v[r], t.v[(r + 1) % 3], t.v[(r + 2) % 3]}}));
+    for (int r = 1; r < 3; ++r)
+      best = std::min(best, flat(Triangle{{t.v[r], t.v[(r + 1) % 3], t.v[(r + 2) % 3]}}));
     out.push_back(best);
   }
   std::sort(out.begin(), out.end());
@@ -110,7 +120,8 @@ struct TempFileSweeper {
     std::error_code ec;
     const std::string prefix = tempPrefix();
     std::vector<std::filesystem::path> mine;
-    for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::temp_directory_path(ec), ec))
+    for (const auto& entry :
+         std::filesystem::directory_iterator(std::filesystem::temp_directory_path(ec), ec))
       if (entry.path().filename().string().starts_with(prefix)) mine.push_back(entry.path());
     for (const auto& path : mine) std::filesystem::remove_all(path, ec);
   }
@@ -124,8 +135,8 @@ inline std::string writeFile(const std::string& name, const std::string& bytes) 
 }
 
 // Every triangle of the stream, read `batch` at a time.
-inline std::vector<Triangle> streamAll(const std::string& path, const ReadOptions& options = {}, uint64_t* skipped = nullptr,
-                                       size_t batch = 4) {
+inline std::vector<Triangle> streamAll(const std::string& path, const ReadOptions& options = {},
+                                       uint64_t* skipped = nullptr, size_t batch = 4) {
   auto stream = openTriangleStream(path, options);
   std::vector<Triangle> all, part;
   while (stream->next(part, batch) > 0) all.insert(all.end(), part.begin(), part.end());

@@ -20,7 +20,8 @@ class ObjParser final : public IndexedMeshParser {
       : IndexedMeshParser(Indexing::FromOneOrBack),
         path_(source.path),
         file_(source),
-        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
+        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(),
+               /*joinContinuations=*/true) {}
 
   std::string place() const override {
     return where() + (lastWasFace_ ? ": face " + std::to_string(faceIndex_ - 1)
@@ -53,7 +54,9 @@ class ObjParser final : public IndexedMeshParser {
 
  private:
   std::string where() const { return path_ + ":" + std::to_string(lines_.lineNumber()); }
-  [[noreturn]] void fail(const std::string& fault) const { throwInputError(where() + ": " + fault); }
+  [[noreturn]] void fail(const std::string& fault) const {
+    throwInputError(where() + ": " + fault);
+  }
 
   void readVertex(const char* p, const char* end, Point3& vertex) {
     for (double& c : vertex) {
@@ -69,7 +72,8 @@ class ObjParser final : public IndexedMeshParser {
       int64_t index = 0;
       // Only the position index, before any '/', matters here.
       if (!text::parseInt(p, end, index) || (p < end && *p != '/' && !text::isSpace(*p)))
-        fail("face " + std::to_string(faceIndex_) + ": " + text::quoteWord(corner, end) + " is not a vertex index");
+        fail("face " + std::to_string(faceIndex_) + ": " + text::quoteWord(corner, end) +
+             " is not a vertex index");
       polygon.push_back(index);
       p = text::wordEnd(p, end);
     }
@@ -84,7 +88,8 @@ class ObjParser final : public IndexedMeshParser {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source,
+                                              const ReadOptions& options) {
   return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source), options);
 }
 

@@ -61,21 +61,26 @@ class OffParser final : public IndexedMeshParser {
 
  private:
   // An empty file has no line 0 to blame; it is line 1 that is missing.
-  std::string where() const { return path_ + ":" + std::to_string(std::max<uint64_t>(1, lines_.lineNumber())); }
-  [[noreturn]] void fail(const std::string& fault) const { throwInputError(where() + ": " + fault); }
+  std::string where() const {
+    return path_ + ":" + std::to_string(std::max<uint64_t>(1, lines_.lineNumber()));
+  }
+  [[noreturn]] void fail(const std::string& fault) const {
+    throwInputError(where() + ": " + fault);
+  }
 
   // The next line that is not blank or only a comment, without its comment.
   std::string_view contentLine(const char* expecting) {
     std::string_view line;
     while (lines_.next(line)) {
-      if (const size_t hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
+      if (const size_t hash = line.find('#'); hash != std::string_view::npos)
+        line = line.substr(0, hash);
       const char* p = text::skipBlanks(line.data(), line.data() + line.size());
       if (p != line.data() + line.size()) return line;
     }
     std::string fault = std::string("the file ends where ") + expecting + " is expected";
     if (headerRead_)
-      fault += " (the header declares " + std::to_string(vertexCount_) + " vertices and " + std::to_string(faceCount_) +
-               " faces)";
+      fault += " (the header declares " + std::to_string(vertexCount_) + " vertices and " +
+               std::to_string(faceCount_) + " faces)";
     fail(fault);
   }
 
@@ -85,12 +90,14 @@ class OffParser final : public IndexedMeshParser {
     checkedEnd_ = true;
     std::string_view line;
     while (lines_.next(line)) {
-      if (const size_t hash = line.find('#'); hash != std::string_view::npos) line = line.substr(0, hash);
+      if (const size_t hash = line.find('#'); hash != std::string_view::npos)
+        line = line.substr(0, hash);
       const char* p = text::skipBlanks(line.data(), line.data() + line.size());
       if (p == line.data() + line.size()) continue;
-      throwInputError(path_ + ":" + std::to_string(lines_.lineNumber()) + ": trailing data at byte " +
-                      std::to_string(file_.offsetOf(p)) + ": the header declares " + std::to_string(vertexCount_) +
-                      " vertices and " + std::to_string(faceCount_) + " faces, and they end before this line");
+      throwInputError(path_ + ":" + std::to_string(lines_.lineNumber()) +
+                      ": trailing data at byte " + std::to_string(file_.offsetOf(p)) +
+                      ": the header declares " + std::to_string(vertexCount_) + " vertices and " +
+                      std::to_string(faceCount_) + " faces, and they end before this line");
     }
   }
 
@@ -115,14 +122,16 @@ class OffParser final : public IndexedMeshParser {
     }
     if (!isOffMagic(magic)) fail("not an OFF file (no 'OFF' header)");
     p = text::skipBlanks(p, end);
-    if (std::string_view(p, static_cast<size_t>(end - p)).starts_with("BINARY")) fail("binary OFF is not supported");
+    if (std::string_view(p, static_cast<size_t>(end - p)).starts_with("BINARY"))
+      fail("binary OFF is not supported");
     // The counts may follow "OFF" on the same line or stand on the next one.
     if (p == end) {
       line = contentLine("the vertex and face counts");
       p = line.data();
       end = line.data() + line.size();
     }
-    if (!readCount(p, end, vertexCount_) || !readCount(p, end, faceCount_)) fail("expected the vertex and face counts");
+    if (!readCount(p, end, vertexCount_) || !readCount(p, end, faceCount_))
+      fail("expected the vertex and face counts");
     headerRead_ = true;
   }
 
@@ -132,7 +141,8 @@ class OffParser final : public IndexedMeshParser {
     const char* end = p + line.size();
     for (double& c : vertex) {
       p = text::skipBlanks(p, end);
-      if (!text::parseDouble(p, end, c)) fail("vertex " + std::to_string(vertexIndex_) + ": expected 3 numbers");
+      if (!text::parseDouble(p, end, c))
+        fail("vertex " + std::to_string(vertexIndex_) + ": expected 3 numbers");
     }
   }
 
@@ -141,15 +151,18 @@ class OffParser final : public IndexedMeshParser {
     const char* p = line.data();
     const char* end = p + line.size();
     uint64_t n = 0;
-    if (!readCount(p, end, n)) fail("face " + std::to_string(faceIndex_) + ": expected a vertex count");
+    if (!readCount(p, end, n))
+      fail("face " + std::to_string(faceIndex_) + ": expected a vertex count");
     // Each index takes two characters or more, so a longer polygon cannot be on the line.
     if (n > line.size() / 2 + 1)
-      fail("face " + std::to_string(faceIndex_) + ": expected " + std::to_string(n) + " vertex indices");
+      fail("face " + std::to_string(faceIndex_) + ": expected " + std::to_string(n) +
+           " vertex indices");
     polygon.resize(n);
     for (int64_t& index : polygon) {
       p = text::skipBlanks(p, end);
       if (!text::parseInt(p, end, index) || (p < end && !text::isSpace(*p)))
-        fail("face " + std::to_string(faceIndex_) + ": expected " + std::to_string(n) + " vertex indices");
+        fail("face " + std::to_string(faceIndex_) + ": expected " + std::to_string(n) +
+             " vertex indices");
     }
   }
 
@@ -164,7 +177,8 @@ class OffParser final : public IndexedMeshParser {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source,
+                                              const ReadOptions& options) {
   return makeIndexedTriangleStream(source.path, std::make_unique<OffParser>(source), options);
 }
 

@@ -91,7 +91,8 @@ class EarClipper {
       return;
     }
     // Only right turns are left (the outline crosses itself): fan the rest.
-    for (uint32_t k = next_[cur]; next_[k] != cur; k = next_[k]) result_.triangles.push_back({cur, k, next_[k]});
+    for (uint32_t k = next_[cur]; next_[k] != cur; k = next_[k])
+      result_.triangles.push_back({cur, k, next_[k]});
   }
 
   void markReflex(uint32_t i) {
@@ -112,7 +113,8 @@ class EarClipper {
       const Point2& p = q_[r];
       if (p == q_[a] || p == q_[b] || p == q_[c]) continue;
       // On the ear's boundary counts as inside: the diagonal a-c must not touch the outline.
-      if (turn(q_[a], q_[b], p) >= 0 && turn(q_[b], q_[c], p) >= 0 && turn(q_[c], q_[a], p) >= 0) return false;
+      if (turn(q_[a], q_[b], p) >= 0 && turn(q_[b], q_[c], p) >= 0 && turn(q_[c], q_[a], p) >= 0)
+        return false;
     }
     return true;
   }
@@ -188,7 +190,8 @@ void triangulatePolygon(uint64_t count, const std::function<const Point3&(uint64
     }
     d = e;
   }
-  const double length = std::sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2]);
+  const double length =
+      std::sqrt(normal[0] * normal[0] + normal[1] * normal[1] + normal[2] * normal[2]);
   // No area at all (every corner on one line): nothing to decide, the fan is as good as any.
   if (!(length > 0) || !std::isfinite(length)) return;
 

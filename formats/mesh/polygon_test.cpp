@@ -22,7 +22,8 @@ const Outline kL = {{2, 1}, {1, 1}, {1, 2}, {0, 2}, {0, 0}, {2, 0}};
 // A comb: five teeth pointing up, a strongly concave outline.
 Outline comb() {
   Outline o = {{0, 0}, {10, 0}};
-  for (int t = 4; t >= 0; --t) o.insert(o.end(), {{2.0 * t + 2, 3}, {2.0 * t + 1.5, 3}, {2.0 * t + 1, 1}, {2.0 * t + 0.5, 1}});
+  for (int t = 4; t >= 0; --t)
+    o.insert(o.end(), {{2.0 * t + 2, 3}, {2.0 * t + 1.5, 3}, {2.0 * t + 1, 1}, {2.0 * t + 0.5, 1}});
   return o;
 }
 
@@ -34,7 +35,8 @@ std::vector<Point3> placed(const Outline& outline, double z = 0) {
 
 PolygonTriangulation triangulated(const std::vector<Point3>& corners) {
   PolygonTriangulation t;
-  triangulatePolygon(corners.size(), [&](uint64_t k) -> const Point3& { return corners[k]; }, t);
+  triangulatePolygon(
+      corners.size(), [&](uint64_t k) -> const Point3& { return corners[k]; }, t);
   return t;
 }
 
@@ -55,9 +57,11 @@ double signedArea(const Outline& o) {
   return a / 2;
 }
 
-bool insideTriangle(const std::array<double, 2>& p, const std::array<double, 2>& a, const std::array<double, 2>& b,
-                    const std::array<double, 2>& c) {
-  auto side = [&](const auto& u, const auto& v) { return (v[0] - u[0]) * (p[1] - u[1]) - (v[1] - u[1]) * (p[0] - u[0]); };
+bool insideTriangle(const std::array<double, 2>& p, const std::array<double, 2>& a,
+                    const std::array<double, 2>& b, const std::array<double, 2>& c) {
+  auto side = [&](const auto& u, const auto& v) {
+    return (v[0] - u[0]) * (p[1] - u[1]) - (v[1] - u[1]) * (p[0] - u[0]);
+  };
   return side(a, b) > 0 && side(b, c) > 0 && side(c, a) > 0;
 }
 
@@ -93,7 +97,8 @@ void expectExactCover(const Outline& outline) {
   for (int s = 0; s < 20000; ++s) {
     const std::array<double, 2> p = {x(rng), y(rng)};
     int covering = 0;
-    for (const auto& tri : triangles) covering += insideTriangle(p, outline[tri[0]], outline[tri[1]], outline[tri[2]]);
+    for (const auto& tri : triangles)
+      covering += insideTriangle(p, outline[tri[0]], outline[tri[1]], outline[tri[2]]);
     ASSERT_EQ(covering, insideOutline(p, outline) ? 1 : 0) << p[0] << " " << p[1];
   }
 }
@@ -168,7 +173,8 @@ TEST(Polygon, NonPlanarPolygonsAreFlaggedAndKeepTheirWholeOutline) {
   // the normal's largest axis the raised corner lies on the square's side. Its triangle has no
   // area there but has in space, and is kept: 3 triangles whose edges are the outline's once
   // and the diagonals' twice, a surface bounded by the whole outline.
-  const std::vector<Point3> raised = {{-500, 0, 500}, {500, 0, 500}, {500, 0, -500}, {-500, 0, -500}, {0, 500, -500}};
+  const std::vector<Point3> raised = {
+      {-500, 0, 500}, {500, 0, 500}, {500, 0, -500}, {-500, 0, -500}, {0, 500, -500}};
   const auto t = triangulated(raised);
   EXPECT_TRUE(t.nonPlanar);
   const auto triangles = trianglesOf(t, raised.size());
@@ -176,16 +182,19 @@ TEST(Polygon, NonPlanarPolygonsAreFlaggedAndKeepTheirWholeOutline) {
   std::map<std::pair<uint32_t, uint32_t>, int> edges;
   for (const auto& tri : triangles)
     for (int k = 0; k < 3; ++k) ++edges[std::minmax(tri[k], tri[(k + 1) % 3])];
-  for (uint32_t k = 0; k < raised.size(); ++k) EXPECT_EQ((edges[std::minmax(k, (k + 1) % 5)]), 1) << k;
+  for (uint32_t k = 0; k < raised.size(); ++k)
+    EXPECT_EQ((edges[std::minmax(k, (k + 1) % 5)]), 1) << k;
   for (const auto& [edge, uses] : edges)
-    if (edge.second - edge.first != 1 && edge != std::pair<uint32_t, uint32_t>{0, 4}) EXPECT_EQ(uses, 2) << edge.first << "-" << edge.second;
+    if (edge.second - edge.first != 1 && edge != std::pair<uint32_t, uint32_t>{0, 4})
+      EXPECT_EQ(uses, 2) << edge.first << "-" << edge.second;
 }
 
 TEST(Polygon, SelfIntersectingOutlinesEndWithoutHanging) {
   // A bow tie and a pentagram have no triangulation; they are split anyway.
   EXPECT_FALSE(triangulated(placed({{0, 0}, {2, 2}, {2, 0}, {0, 2}, {-1, 1}})).tooLarge);
   Outline star;
-  for (int k = 0; k < 5; ++k) star.push_back({std::cos(4 * M_PI * k / 5), std::sin(4 * M_PI * k / 5)});
+  for (int k = 0; k < 5; ++k)
+    star.push_back({std::cos(4 * M_PI * k / 5), std::sin(4 * M_PI * k / 5)});
   const auto t = triangulated(placed(star));
   EXPECT_FALSE(t.tooLarge);
   EXPECT_LE(t.triangles.size(), 3u);
@@ -193,7 +202,8 @@ TEST(Polygon, SelfIntersectingOutlinesEndWithoutHanging) {
 
 TEST(Polygon, ConcaveFacesVoxelizeAsTheirTrianglesDrawnByHand) {
   // The L, and the wall with its window, against the same shapes as triangles.
-  const std::vector<Point3> l = placed({{20, 10}, {10, 10}, {10, 20}, {0, 20}, {0, 0}, {20, 0}}, 0.5);
+  const std::vector<Point3> l =
+      placed({{20, 10}, {10, 10}, {10, 20}, {0, 20}, {0, 0}, {20, 0}}, 0.5);
   const Voxels lAsPolygon = built(objOf(l, {{0, 1, 2, 3, 4, 5}}), "l-polygon");
   EXPECT_EQ(lAsPolygon, built(objOf(l, {{4, 5, 0}, {4, 0, 1}, {4, 1, 3}, {1, 2, 3}}), "l-by-hand"));
   // The fan from its first corner covers half the notch: 14431 voxels for the L's 12415.
@@ -202,7 +212,8 @@ TEST(Polygon, ConcaveFacesVoxelizeAsTheirTrianglesDrawnByHand) {
   EXPECT_EQ(lFan.count, 14431u);
   std::vector<uint32_t> wall(kWall.size());
   for (uint32_t k = 0; k < wall.size(); ++k) wall[k] = k;
-  EXPECT_EQ(built(objOf(kWall, {wall}), "wall-polygon"), built(objOf(kWall, kWallByHand), "wall-by-hand"));
+  EXPECT_EQ(built(objOf(kWall, {wall}), "wall-polygon"),
+            built(objOf(kWall, kWallByHand), "wall-by-hand"));
 }
 
 }  // namespace svodag

@@ -30,7 +30,9 @@ float loadLittleFloat(const char* p) { return std::bit_cast<float>(loadLittleUin
 
 bool equalsIgnoringCase(std::string_view word, std::string_view lower) {
   return word.size() == lower.size() &&
-         std::equal(word.begin(), word.end(), lower.begin(), [](char a, char b) { return std::tolower(static_cast<unsigned char>(a)) == b; });
+         std::equal(word.begin(), word.end(), lower.begin(), [](char a, char b) {
+           return std::tolower(static_cast<unsigned char>(a)) == b;
+         });
 }
 
 // Many binary files also begin with "solid", so the size decides first: a
@@ -44,8 +46,8 @@ bool isBinaryStl(const MappedFile& file) {
     return true;
   const char* p = text::skipSpace(file.begin(), file.end());
   // Some writers leave out the "solid" line, and start at the first facet.
-  if (file.end() - p < 5 ||
-      !(equalsIgnoringCase(std::string_view(p, 5), "solid") || equalsIgnoringCase(std::string_view(p, 5), "facet")))
+  if (file.end() - p < 5 || !(equalsIgnoringCase(std::string_view(p, 5), "solid") ||
+                              equalsIgnoringCase(std::string_view(p, 5), "facet")))
     return true;
   const char* probeEnd = file.begin() + std::min<uint64_t>(file.size(), 512);
   return std::any_of(file.begin(), probeEnd, [](char c) {
@@ -57,11 +59,15 @@ bool isBinaryStl(const MappedFile& file) {
 class StlReader {
  public:
   StlReader(const MeshSource& source, bool skipBad)
-      : path_(source.path), file_(source), skipBad_(skipBad), lines_(path_, file_.begin(), file_.end()) {
+      : path_(source.path),
+        file_(source),
+        skipBad_(skipBad),
+        lines_(path_, file_.begin(), file_.end()) {
     binary_ = isBinaryStl(file_);
     if (!binary_) return;
     if (file_.size() < kHeaderBytes)
-      throwInputError(path_ + ": truncated at byte 0: the header needs " + std::to_string(kHeaderBytes) + " bytes");
+      throwInputError(path_ + ": truncated at byte 0: the header needs " +
+                      std::to_string(kHeaderBytes) + " bytes");
     triangleCount_ = loadLittleUint32(file_.begin() + 80);
     const uint64_t declaredEnd = kHeaderBytes + kRecordBytes * triangleCount_;
     if (declaredEnd == file_.size()) return;
@@ -69,13 +75,17 @@ class StlReader {
     // when it is a whole number of records.
     const uint64_t body = file_.size() - kHeaderBytes;
     if (body % kRecordBytes == 0) {
-      warnings_.push_back(path_ + ": the header says " + std::to_string(triangleCount_) + " triangles but the file's size holds " +
-                          std::to_string(body / kRecordBytes) + "; reading " + std::to_string(body / kRecordBytes));
+      warnings_.push_back(path_ + ": the header says " + std::to_string(triangleCount_) +
+                          " triangles but the file's size holds " +
+                          std::to_string(body / kRecordBytes) + "; reading " +
+                          std::to_string(body / kRecordBytes));
       triangleCount_ = body / kRecordBytes;
     } else if (declaredEnd < file_.size()) {
       throwInputError(path_ + ": trailing data at byte " + std::to_string(declaredEnd) + ": " +
-                      std::to_string(file_.size() - declaredEnd) + " bytes after the " + std::to_string(triangleCount_) +
-                      " triangles the header declares, not a whole number of " + std::to_string(kRecordBytes) + "-byte records");
+                      std::to_string(file_.size() - declaredEnd) + " bytes after the " +
+                      std::to_string(triangleCount_) +
+                      " triangles the header declares, not a whole number of " +
+                      std::to_string(kRecordBytes) + "-byte records");
     }
     // Shorter than the count says: nextBinary() reports where it is truncated.
   }
@@ -99,8 +109,10 @@ class StlReader {
       if (file_.size() - offset < kRecordBytes)
         throwInputError(path_ + ": truncated at byte " + std::to_string(offset) + ": triangle " +
                         std::to_string(triangle_) + " needs " + std::to_string(kRecordBytes) +
-                        " bytes (the header declares " + std::to_string(triangleCount_) + " triangles)");
-      const char* corner = file_.begin() + offset + 12;  // past the normal, which the corners determine
+                        " bytes (the header declares " + std::to_string(triangleCount_) +
+                        " triangles)");
+      const char* corner =
+          file_.begin() + offset + 12;  // past the normal, which the corners determine
       for (Point3& p : t.v)
         for (double& c : p) {
           c = loadLittleFloat(corner);
@@ -108,7 +120,9 @@ class StlReader {
         }
       file_.consumedUpTo(corner);
       if (isFinite(t)) return true;
-      if (!skipBad_) throwInputError(path_ + ": triangle " + std::to_string(triangle_) + ": NaN or infinite coordinate");
+      if (!skipBad_)
+        throwInputError(path_ + ": triangle " + std::to_string(triangle_) +
+                        ": NaN or infinite coordinate");
       ++skipped_;
     }
     return false;
@@ -124,8 +138,9 @@ class StlReader {
       const char* end = line.data() + line.size();
       const char* p = line.data();
       const std::string_view keyword = text::nextWord(p, end);
-      if (keyword.empty() || equalsIgnoringCase(keyword, "solid") || equalsIgnoringCase(keyword, "endsolid") ||
-          equalsIgnoringCase(keyword, "outer") || equalsIgnoringCase(keyword, "endloop"))
+      if (keyword.empty() || equalsIgnoringCase(keyword, "solid") ||
+          equalsIgnoringCase(keyword, "endsolid") || equalsIgnoringCase(keyword, "outer") ||
+          equalsIgnoringCase(keyword, "endloop"))
         continue;
       if (equalsIgnoringCase(keyword, "facet")) {
         if (inFacet_) fail(lines_.lineNumber(), "a facet inside a facet (no endfacet before it)");
@@ -153,13 +168,14 @@ class StlReader {
         }
         if (!skipBad_) {
           if (corners_ != 3)
-            fail(facetLine_, "triangle " + std::to_string(triangle_) + ": " + std::to_string(corners_) +
-                                 " vertices, a facet needs 3");
+            fail(facetLine_, "triangle " + std::to_string(triangle_) + ": " +
+                                 std::to_string(corners_) + " vertices, a facet needs 3");
           fail(badLine_, "triangle " + std::to_string(triangle_) + ": NaN or infinite coordinate");
         }
         ++skipped_;
       } else {
-        fail(lines_.lineNumber(), "unexpected " + text::quoteWord(keyword.data(), end) + " (not an ASCII STL keyword)");
+        fail(lines_.lineNumber(),
+             "unexpected " + text::quoteWord(keyword.data(), end) + " (not an ASCII STL keyword)");
       }
     }
     if (inFacet_) fail(lines_.lineNumber(), "the file ends inside a facet");
@@ -203,7 +219,8 @@ class StlTriangleStream final : public TriangleStream {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openStlStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openStlStream(const MeshSource& source,
+                                              const ReadOptions& options) {
   return std::make_unique<StlTriangleStream>(source, options);
 }
 
@@ -220,7 +237,8 @@ TriangleMesh readStl(const std::string& path, std::vector<std::string>* warnings
     mesh.vertices.insert(mesh.vertices.end(), {t.v[0], t.v[1], t.v[2]});
     mesh.triangles.push_back({first, first + 1, first + 2});
   }
-  if (warnings) warnings->insert(warnings->end(), reader.warnings().begin(), reader.warnings().end());
+  if (warnings)
+    warnings->insert(warnings->end(), reader.warnings().begin(), reader.warnings().end());
   return mesh;
 }
 

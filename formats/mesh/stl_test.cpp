@@ -11,7 +11,8 @@ std::string asciiStl(const std::vector<Triangle>& triangles) {
   for (const Triangle& t : triangles) {
     s += "  facet normal 0 0 +1\n    outer loop\n";
     for (const Point3& p : t.v)
-      s += "      vertex " + std::to_string(p[0]) + " " + std::to_string(p[1]) + " " + std::to_string(p[2]) + "\n";
+      s += "      vertex " + std::to_string(p[0]) + " " + std::to_string(p[1]) + " " +
+           std::to_string(p[2]) + "\n";
     s += "    endloop\n  endfacet\n";
   }
   return s + "endsolid reference\n";
@@ -34,7 +35,8 @@ std::string binaryStl(const std::vector<Triangle>& triangles, uint32_t count) {
 
 std::vector<Triangle> manyTriangles(int n) {
   std::vector<Triangle> out;
-  for (int i = 0; i < n; ++i) out.push_back({{{double(i), 0, 0}, {double(i) + 1, 0, 0}, {double(i), 1, 0}}});
+  for (int i = 0; i < n; ++i)
+    out.push_back({{{double(i), 0, 0}, {double(i) + 1, 0, 0}, {double(i), 1, 0}}});
   return out;
 }
 
@@ -50,7 +52,8 @@ TEST(StlReader, AsciiRoundTrips) {
 
 TEST(StlReader, BinaryWithASolidHeaderRoundTrips) {
   const auto reference = referenceTriangles();
-  const std::string path = writeFile("binary.stl", binaryStl(reference, uint32_t(reference.size())));
+  const std::string path =
+      writeFile("binary.stl", binaryStl(reference, uint32_t(reference.size())));
   EXPECT_EQ(flat(streamAll(path)), flat(reference));
   EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(reference));
 }
@@ -59,13 +62,17 @@ TEST(StlReader, TruncatedBinaryNamesTheByteAndTriangle) {
   std::string bytes = binaryStl(manyTriangles(85), 100);
   bytes.resize(84 + 50 * 84 + 10);  // the 85th triangle is cut short
   const std::string path = writeFile("scan.stl", bytes);
-  EXPECT_NE(streamError(path).find("scan.stl: truncated at byte 4284: triangle 85 needs 50 bytes"), std::string::npos)
+  EXPECT_NE(streamError(path).find("scan.stl: truncated at byte 4284: triangle 85 needs 50 bytes"),
+            std::string::npos)
       << streamError(path);
   ReadOptions options;
   options.skipBad = true;
-  EXPECT_NE(streamError(path, options).find("truncated at byte 4284"), std::string::npos) << streamError(path, options);
+  EXPECT_NE(streamError(path, options).find("truncated at byte 4284"), std::string::npos)
+      << streamError(path, options);
   const std::string header = writeFile("short-header.stl", std::string(40, '\0'));
-  EXPECT_NE(streamError(header).find("short-header.stl: truncated at byte 0: the header needs 84 bytes"), std::string::npos)
+  EXPECT_NE(
+      streamError(header).find("short-header.stl: truncated at byte 0: the header needs 84 bytes"),
+      std::string::npos)
       << streamError(header);
 }
 
@@ -73,13 +80,17 @@ TEST(StlReader, NanAndTooFewNumbers) {
   std::vector<Triangle> triangles = manyTriangles(3);
   triangles[1].v[2][1] = std::numeric_limits<double>::quiet_NaN();
   const std::string binary = writeFile("nan-binary.stl", binaryStl(triangles, 3));
-  EXPECT_NE(streamError(binary).find("nan-binary.stl: triangle 2: NaN or infinite coordinate"), std::string::npos)
+  EXPECT_NE(streamError(binary).find("nan-binary.stl: triangle 2: NaN or infinite coordinate"),
+            std::string::npos)
       << streamError(binary);
   const std::string ascii = writeFile("nan-ascii.stl", asciiStl(triangles));
-  EXPECT_NE(streamError(ascii).find("nan-ascii.stl:13: triangle 2: NaN or infinite coordinate"), std::string::npos)
+  EXPECT_NE(streamError(ascii).find("nan-ascii.stl:13: triangle 2: NaN or infinite coordinate"),
+            std::string::npos)
       << streamError(ascii);
-  const std::string shortVertex = writeFile("short.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 1 2\n");
-  EXPECT_NE(streamError(shortVertex).find("short.stl:4: expected 3 numbers"), std::string::npos) << streamError(shortVertex);
+  const std::string shortVertex =
+      writeFile("short.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 1 2\n");
+  EXPECT_NE(streamError(shortVertex).find("short.stl:4: expected 3 numbers"), std::string::npos)
+      << streamError(shortVertex);
 }
 
 TEST(StlReader, SkipBadDropsAndCounts) {
@@ -94,7 +105,8 @@ TEST(StlReader, SkipBadDropsAndCounts) {
   EXPECT_EQ(skipped, 2u);
 
   std::string ascii = asciiStl(triangles);
-  ascii.insert(ascii.find("endloop", ascii.find("endloop") + 1), "vertex 0 0 0\n");  // the second facet gets 4 corners
+  ascii.insert(ascii.find("endloop", ascii.find("endloop") + 1),
+               "vertex 0 0 0\n");  // the second facet gets 4 corners
   skipped = 0;
   EXPECT_EQ(streamAll(writeFile("skip-ascii.stl", ascii), options, &skipped).size(), 1u);
   EXPECT_EQ(skipped, 3u);
@@ -137,8 +149,9 @@ TEST(StlReader, ACountThatDisagreesWithTheSizeIsCorrectedAndWarned) {
 
 TEST(StlReader, TrailingBytesPastTheDeclaredTrianglesAreAnError) {
   const std::string path = writeFile("trailing.stl", binaryStl(manyTriangles(4), 2) + "xyz");
-  EXPECT_NE(streamError(path).find("trailing.stl: trailing data at byte 184: 103 bytes after the 2 triangles the "
-                                   "header declares"),
+  EXPECT_NE(streamError(path).find(
+                "trailing.stl: trailing data at byte 184: 103 bytes after the 2 triangles the "
+                "header declares"),
             std::string::npos)
       << streamError(path);
 }
@@ -151,7 +164,9 @@ using namespace test;
 
 TEST(StlReader, AsciiWithoutTheSolidLineIsReadAsAscii) {
   // It was taken for binary: "truncated ... (the header declares 1701011814 triangles)".
-  const std::string facet = "facet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 1 0\n endloop\nendfacet\n";
+  const std::string facet =
+      "facet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 1 0\n "
+      "endloop\nendfacet\n";
   const std::string path = writeFile("no-solid.stl", facet + facet);
   const std::vector<Triangle> triangles = streamAll(path);
   ASSERT_EQ(triangles.size(), 2u);

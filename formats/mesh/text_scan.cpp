@@ -67,13 +67,18 @@ const char* textStart(const std::string& path, const char* begin, const char* en
   if (size >= 3 && u[0] == 0xEF && u[1] == 0xBB && u[2] == 0xBF) return begin + 3;
   const bool utf32 = size >= 4 && ((u[0] == 0xFF && u[1] == 0xFE && u[2] == 0 && u[3] == 0) ||
                                    (u[0] == 0 && u[1] == 0 && u[2] == 0xFE && u[3] == 0xFF));
-  if (utf32) throw Error(ErrorKind::Input, path + ": UTF-32 text (byte-order mark); save it as UTF-8 or ASCII");
+  if (utf32)
+    throw Error(ErrorKind::Input,
+                path + ": UTF-32 text (byte-order mark); save it as UTF-8 or ASCII");
   if (size >= 2 && ((u[0] == 0xFF && u[1] == 0xFE) || (u[0] == 0xFE && u[1] == 0xFF)))
-    throw Error(ErrorKind::Input, path + ": UTF-16 text (byte-order mark); save it as UTF-8 or ASCII");
+    throw Error(ErrorKind::Input,
+                path + ": UTF-16 text (byte-order mark); save it as UTF-8 or ASCII");
   auto ascii = [](unsigned char c) { return c >= 0x20 ? c < 0x7f : isSpace(char(c)); };
   if (size >= 4 && ((u[1] == 0 && u[3] == 0 && ascii(u[0]) && ascii(u[2]) && u[0] && u[2]) ||
                     (u[0] == 0 && u[2] == 0 && ascii(u[1]) && ascii(u[3]) && u[1] && u[3])))
-    throw Error(ErrorKind::Input, path + ": UTF-16 text (NUL bytes between the characters); save it as UTF-8 or ASCII");
+    throw Error(
+        ErrorKind::Input,
+        path + ": UTF-16 text (NUL bytes between the characters); save it as UTF-8 or ASCII");
   return begin;
 }
 
@@ -86,8 +91,10 @@ const char* LineReader::findNewline() const {
     const size_t upTo = newline ? static_cast<size_t>(newline - chunk) : n;
     if (const auto* nul = static_cast<const char*>(std::memchr(chunk, '\0', upTo))) {
       uint64_t line = nextLineNumber_;  // counted on only now, for the message
-      for (const char* c = p_; c < nul; ++c) line += *c == '\n' || (*c == '\r' && c + 1 < end_ && c[1] != '\n');
-      throw Error(ErrorKind::Input, path_ + ":" + std::to_string(line) + ": a NUL byte: binary data, not text");
+      for (const char* c = p_; c < nul; ++c)
+        line += *c == '\n' || (*c == '\r' && c + 1 < end_ && c[1] != '\n');
+      throw Error(ErrorKind::Input,
+                  path_ + ":" + std::to_string(line) + ": a NUL byte: binary data, not text");
     }
     if (newline) return newline;
   }
@@ -102,7 +109,8 @@ bool LineReader::next(std::string_view& line) {
     if (!newline_ || newline_ < p_) newline_ = findNewline();
     const char* stop = newline_;
     const char* next = newline_ < end_ ? newline_ + 1 : end_;
-    if (const auto* cr = static_cast<const char*>(std::memchr(p_, '\r', static_cast<size_t>(stop - p_)))) {
+    if (const auto* cr =
+            static_cast<const char*>(std::memchr(p_, '\r', static_cast<size_t>(stop - p_)))) {
       if (cr + 1 != newline_) next = cr + 1;  // a lone CR ends the line; "\r\n" ends at the '\n'
       stop = cr;
     }

@@ -57,7 +57,8 @@ const char* textStart(const std::string& path, const char* begin, const char* en
 // binary file misnamed), refused before any long line is read in full.
 class LineReader {
  public:
-  LineReader(const std::string& path, const char* begin, const char* end, bool joinContinuations = false)
+  LineReader(const std::string& path, const char* begin, const char* end,
+             bool joinContinuations = false)
       : path_(path), p_(begin), end_(end), join_(joinContinuations) {}
 
   // The next line without its line end; false at the end of the text.
@@ -75,7 +76,8 @@ class LineReader {
   bool join_;
   uint64_t lineNumber_ = 0;
   uint64_t nextLineNumber_ = 1;
-  const char* newline_ = nullptr;  // the next '\n' at or after p_ (end_ if none), so a text without one is scanned once
+  const char* newline_ = nullptr;  // the next '\n' at or after p_ (end_ if none), so a text without
+                                   // one is scanned once
   std::string joined_;
 };
 

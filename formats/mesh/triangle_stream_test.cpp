@@ -11,11 +11,11 @@ using namespace test;
 
 namespace {
 
-
 std::string referenceObj() { return objOf(kVertices, kPolygons); }
 
 std::string referenceOff() {
-  return "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n" + referenceBody();
+  return "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) +
+         " 0\n" + referenceBody();
 }
 
 }  // namespace
@@ -27,7 +27,9 @@ TEST(TriangleStream, UnknownExtensionIsAUsageErrorListingTheFormats) {
       FAIL() << name;
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), ErrorKind::Usage);
-      EXPECT_NE(std::string(e.what()).find("supported: .ply, .obj, .stl, .off, .drc"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("supported: .ply, .obj, .stl, .off, .drc"),
+                std::string::npos)
+          << e.what();
     }
   }
 }
@@ -38,7 +40,9 @@ TEST(TriangleStream, AMissingFileIsAnIoError) {
     FAIL();
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Io);
-    EXPECT_NE(std::string(e.what()).find("does-not-exist.obj: cannot open for reading"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("does-not-exist.obj: cannot open for reading"),
+              std::string::npos)
+        << e.what();
   }
 }
 
@@ -53,14 +57,17 @@ TEST(TriangleStream, ATinyVertexBudgetSpillsAndGivesTheSameTriangles) {
     const std::string path = writeFile(name, text);
     EXPECT_EQ(flat(streamAll(path, tiny)), flat(referenceTriangles())) << name;
     // Proof that the vertices did go to a file: with nowhere to put it, it fails.
-    EXPECT_NE(streamError(path, nowhere).find("cannot create a temporary vertex file"), std::string::npos) << name;
+    EXPECT_NE(streamError(path, nowhere).find("cannot create a temporary vertex file"),
+              std::string::npos)
+        << name;
   }
 }
 
 TEST(TriangleStream, BytesInMemoryReadAsTheFileWould) {
   // openMeshStream with the bytes (the fuzzer's way in) against the file on disk.
-  const std::vector<std::pair<std::string, std::string>> files = {
-      {"memory.ply", referencePly()}, {"memory.obj", referenceObj()}, {"memory.off", referenceOff()}};
+  const std::vector<std::pair<std::string, std::string>> files = {{"memory.ply", referencePly()},
+                                                                  {"memory.obj", referenceObj()},
+                                                                  {"memory.off", referenceOff()}};
   for (const auto& [name, text] : files) {
     auto stream = openMeshStream(MeshSource{"in-memory-" + name, text}, ReadOptions{});
     std::vector<Triangle> batch, all;
@@ -74,7 +81,9 @@ TEST(TriangleStream, BytesInMemoryReadAsTheFileWould) {
     openMeshStream(MeshSource{"bad.obj", text}, ReadOptions{})->next(batch, 8);
     FAIL();
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.obj:2: face 0: vertex index 2 out of range (1 vertices)"), std::string::npos)
+    EXPECT_NE(
+        std::string(e.what()).find("bad.obj:2: face 0: vertex index 2 out of range (1 vertices)"),
+        std::string::npos)
         << e.what();
   }
 }
@@ -84,8 +93,8 @@ TEST(TriangleStream, BatchesOfSevenFromAHundredAcrossPolygons) {
   std::string s = "OFF\n102 50 0\n";
   for (int i = 0; i < 51; ++i) s += std::to_string(i) + " 0 0\n" + std::to_string(i) + " 1 0\n";
   for (int q = 0; q < 50; ++q)
-    s += "4 " + std::to_string(2 * q) + " " + std::to_string(2 * q + 2) + " " + std::to_string(2 * q + 3) + " " +
-         std::to_string(2 * q + 1) + "\n";
+    s += "4 " + std::to_string(2 * q) + " " + std::to_string(2 * q + 2) + " " +
+         std::to_string(2 * q + 3) + " " + std::to_string(2 * q + 1) + "\n";
   const std::string path = writeFile("strip.off", s);
   auto stream = openTriangleStream(path);
   std::vector<Triangle> batch, all;
@@ -116,9 +125,12 @@ TEST(TriangleStream, AFileThatGrowsWhileReadIsAnErrorInEveryFormat) {
   // without a word by OBJ, OFF and PLY (STL and Draco checked already).
   const std::vector<std::pair<std::string, std::string>> files = {
       {"grow.obj", objOf(kVertices, kPolygons)},
-      {"grow.off", "OFF\n" + std::to_string(kVertices.size()) + " " + std::to_string(kPolygons.size()) + " 0\n" + referenceBody()},
+      {"grow.off", "OFF\n" + std::to_string(kVertices.size()) + " " +
+                       std::to_string(kPolygons.size()) + " 0\n" + referenceBody()},
       {"grow.ply", referencePly()},
-      {"grow.stl", "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\n"}};
+      {"grow.stl",
+       "solid s\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 "
+       "0\nendloop\nendfacet\n"}};
   for (const auto& [name, text] : files) {
     const std::string path = writeFile(name, text);
     auto stream = openTriangleStream(path);
@@ -126,14 +138,16 @@ TEST(TriangleStream, AFileThatGrowsWhileReadIsAnErrorInEveryFormat) {
     ASSERT_EQ(stream->next(part, 1), 1u) << name;
     std::ofstream(path, std::ios::binary | std::ios::app) << "\n\n";
     // A modification time a second on, as a later write has on any file system.
-    std::filesystem::last_write_time(path, std::filesystem::last_write_time(path) + std::chrono::seconds(1));
+    std::filesystem::last_write_time(
+        path, std::filesystem::last_write_time(path) + std::chrono::seconds(1));
     try {
       while (stream->next(part, 64) > 0) {
       }
       ADD_FAILURE() << name << ": read to the end without an error";
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), ErrorKind::Io) << name;
-      EXPECT_NE(std::string(e.what()).find(name + ": the file changed"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(name + ": the file changed"), std::string::npos)
+          << e.what();
     }
   }
 }

@@ -68,9 +68,11 @@ void VertexStore::spillTo(uint64_t capacity) {
   if (temporaryDirectory_.empty()) {
     std::error_code ec;
     temporaryDirectory_ = std::filesystem::temp_directory_path(ec).string();
-    if (ec) throwIoError("the temporary directory", "cannot find it for the vertex file", ec.value());
+    if (ec)
+      throwIoError("the temporary directory", "cannot find it for the vertex file", ec.value());
   }
-  std::string name = (std::filesystem::path(temporaryDirectory_) / "svodag-vertices-XXXXXX").string();
+  std::string name =
+      (std::filesystem::path(temporaryDirectory_) / "svodag-vertices-XXXXXX").string();
   fd_ = ::mkostemp(name.data(), O_CLOEXEC);
   if (fd_ < 0) throwIoError(temporaryDirectory_, "cannot create a temporary vertex file", errno);
   // Unlinked at once: the open descriptor keeps the storage, and nothing is
@@ -105,16 +107,23 @@ void VertexStore::limitResident() const {
 void VertexStore::mapCapacity(uint64_t capacity) {
   const uint64_t bytes = capacity * kVertexBytes;
   if (::ftruncate(fd_, static_cast<off_t>(bytes)) != 0)
-    throwIoError(temporaryDirectory_, "cannot grow the temporary vertex file to " + std::to_string(bytes) + " bytes", errno);
+    throwIoError(temporaryDirectory_,
+                 "cannot grow the temporary vertex file to " + std::to_string(bytes) + " bytes",
+                 errno);
   // Allocating the blocks now makes a full disk an error here instead of a
   // SIGBUS on some later store into the mapping.
   const uint64_t mappedBytes = capacity_ * kVertexBytes;
-  if (const int err = ::posix_fallocate(fd_, static_cast<off_t>(mappedBytes), static_cast<off_t>(bytes - mappedBytes)); err != 0)
-    throwIoError(temporaryDirectory_, "cannot grow the temporary vertex file to " + std::to_string(bytes) + " bytes", err);
+  if (const int err = ::posix_fallocate(fd_, static_cast<off_t>(mappedBytes),
+                                        static_cast<off_t>(bytes - mappedBytes));
+      err != 0)
+    throwIoError(temporaryDirectory_,
+                 "cannot grow the temporary vertex file to " + std::to_string(bytes) + " bytes",
+                 err);
   void* mapped = data_ == nullptr
                      ? ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, 0)
                      : ::mremap(data_, mappedBytes, bytes, MREMAP_MAYMOVE);
-  if (mapped == MAP_FAILED) throwIoError(temporaryDirectory_, "cannot map the temporary vertex file", errno);
+  if (mapped == MAP_FAILED)
+    throwIoError(temporaryDirectory_, "cannot map the temporary vertex file", errno);
   data_ = static_cast<Point3*>(mapped);
   capacity_ = capacity;
 }

@@ -24,7 +24,8 @@ TEST(VertexStore, SpillsToAnUnlinkedMappedFileAndKeepsEveryVertex) {
     for (int i = 0; i < n; ++i) store.push({double(i), -double(i), 0.5 * i});
     EXPECT_TRUE(store.spilled());
     ASSERT_EQ(store.size(), uint64_t(n));
-    for (int i = 0; i < n; i += 997) EXPECT_EQ(store[uint64_t(i)], (Point3{double(i), -double(i), 0.5 * i}));
+    for (int i = 0; i < n; i += 997)
+      EXPECT_EQ(store[uint64_t(i)], (Point3{double(i), -double(i), 0.5 * i}));
     EXPECT_EQ(store[n - 1][0], double(n - 1));
     // Unlinked as soon as made: nothing in the directory even while in use.
     EXPECT_TRUE(std::filesystem::is_empty(dir));
@@ -47,7 +48,9 @@ TEST(VertexStore, AMissingTemporaryDirectoryIsAnIoError) {
     FAIL() << "expected an error";
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Io);
-    EXPECT_NE(std::string(e.what()).find("cannot create a temporary vertex file"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("cannot create a temporary vertex file"),
+              std::string::npos)
+        << e.what();
   }
 }
 

@@ -34,7 +34,8 @@ std::map<std::string, std::string> readExpected(const fs::path& path, int& failu
   std::map<std::string, std::string> expected;
   std::ifstream in(path);
   if (!in) {
-    std::cout << "FAIL    " << kExpectedFile << ": cannot read it (remake the corpus: ninja remake_svdag_corpus)\n";
+    std::cout << "FAIL    " << kExpectedFile
+              << ": cannot read it (remake the corpus: ninja remake_svdag_corpus)\n";
     ++failures;
     return expected;
   }
@@ -48,7 +49,8 @@ std::map<std::string, std::string> readExpected(const fs::path& path, int& failu
       continue;
     }
     if (!expected.emplace(line.substr(0, tab), line.substr(tab + 1)).second) {
-      std::cout << "FAIL    " << kExpectedFile << ":" << number << ": a second line for " << line.substr(0, tab) << "\n";
+      std::cout << "FAIL    " << kExpectedFile << ":" << number << ": a second line for "
+                << line.substr(0, tab) << "\n";
       ++failures;
     }
   }
@@ -64,11 +66,13 @@ int main(int argc, char** argv) {
   }
   std::vector<fs::path> files;
   for (const auto& entry : fs::directory_iterator(argv[1]))
-    if (entry.is_regular_file() && entry.path().filename() != kExpectedFile) files.push_back(entry.path());
+    if (entry.is_regular_file() && entry.path().filename() != kExpectedFile)
+      files.push_back(entry.path());
   std::sort(files.begin(), files.end());
 
   int failures = 0, bad = 0, valid = 0;
-  std::map<std::string, std::string> expected = readExpected(fs::path(argv[1]) / kExpectedFile, failures);
+  std::map<std::string, std::string> expected =
+      readExpected(fs::path(argv[1]) / kExpectedFile, failures);
   for (const fs::path& path : files) {
     const std::string fileName = path.filename().string();
     const auto expectation = expected.find(fileName);
@@ -83,10 +87,12 @@ int main(int argc, char** argv) {
       continue;
     }
     std::ifstream in(path, std::ios::binary);
-    const std::vector<char> raw((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::vector<char> raw((std::istreambuf_iterator<char>(in)),
+                                std::istreambuf_iterator<char>());
     std::vector<uint64_t> aligned((raw.size() + 7) / 8);  // the reader views sections as words
     if (!raw.empty()) std::memcpy(aligned.data(), raw.data(), raw.size());
-    const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()), raw.size());
+    const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()),
+                                         raw.size());
 
     std::string verdict, message;
     bool ok = false;
@@ -94,20 +100,25 @@ int main(int argc, char** argv) {
       const svodag::SvdagContents contents = svodag::parseSvdag(bytes, path.string());
       message = "accepted, " + std::to_string(contents.voxelCount) + " voxels";
       ok = !expectBad && fragment.empty();
-      if (!fragment.empty()) message += "  [" + std::string(kExpectedFile) + " expects \"" + fragment + "\"]";
+      if (!fragment.empty())
+        message += "  [" + std::string(kExpectedFile) + " expects \"" + fragment + "\"]";
     } catch (const svodag::Error& e) {
       message = e.what();
       const bool named = message.find(fileName) != std::string::npos;
       const bool format = e.kind() == svodag::ErrorKind::Format;
       // A bad-* file must be listed with a fragment; any listed fragment must be in the message.
-      const bool explained = expectBad ? listed && !fragment.empty() && message.find(fragment) != std::string::npos
-                                       : fragment.empty() || message.find(fragment) != std::string::npos;
+      const bool explained =
+          expectBad ? listed && !fragment.empty() && message.find(fragment) != std::string::npos
+                    : fragment.empty() || message.find(fragment) != std::string::npos;
       ok = (expectBad || regression) && named && format && explained;
       if (!named) message += "  [the message does not name the file]";
       if (!format) message += "  [error kind is not Format]";
-      if (expectBad && !listed) message += "  [no line for it in " + std::string(kExpectedFile) + "]";
-      else if (expectBad && fragment.empty()) message += "  [" + std::string(kExpectedFile) + " gives no fragment for it]";
-      else if (!explained) message += "  [the message lacks \"" + fragment + "\" (" + kExpectedFile + ")]";
+      if (expectBad && !listed)
+        message += "  [no line for it in " + std::string(kExpectedFile) + "]";
+      else if (expectBad && fragment.empty())
+        message += "  [" + std::string(kExpectedFile) + " gives no fragment for it]";
+      else if (!explained)
+        message += "  [the message lacks \"" + fragment + "\" (" + kExpectedFile + ")]";
     } catch (const std::exception& e) {
       message = std::string("exception other than svodag::Error: ") + e.what();
     }
@@ -118,12 +129,13 @@ int main(int argc, char** argv) {
     std::cout << verdict << fileName << ": " << message << "\n";
   }
   for (const auto& [name, fragment] : expected) {
-    std::cout << "FAIL    " << name << ": listed in " << kExpectedFile << " but not in the corpus\n";
+    std::cout << "FAIL    " << name << ": listed in " << kExpectedFile
+              << " but not in the corpus\n";
     ++failures;
   }
   if (bad == 0 || valid == 0) {
-    std::cout << "FAIL    the corpus needs at least one bad-* and one valid-* file (found " << bad << " and " << valid
-              << ")\n";
+    std::cout << "FAIL    the corpus needs at least one bad-* and one valid-* file (found " << bad
+              << " and " << valid << ")\n";
     ++failures;
   }
   std::cout << files.size() << " files, " << failures << " failure(s)\n";

@@ -41,12 +41,13 @@ const std::string kName = "fuzz-input.svdag";
 class AlignedCopy {
  public:
   AlignedCopy(const uint8_t* data, size_t size)
-      : size_(size), data_(static_cast<uint8_t*>(::operator new(size ? size : 1, std::align_val_t{8}))) {
+      : size_(size),
+        data_(static_cast<uint8_t*>(::operator new (size ? size : 1, std::align_val_t{8}))) {
     if (size) std::memcpy(data_, data, size);
   }
   AlignedCopy(const AlignedCopy&) = delete;
   AlignedCopy& operator=(const AlignedCopy&) = delete;
-  ~AlignedCopy() { ::operator delete(data_, std::align_val_t{8}); }
+  ~AlignedCopy() { ::operator delete (data_, std::align_val_t{8}); }
 
   uint8_t* data() { return data_; }
   size_t size() const { return size_; }
@@ -69,14 +70,17 @@ void parseOne(const AlignedCopy& input) {
   } catch (const Error& e) {
     const std::string message = e.what();
     if (e.kind() != ErrorKind::Format) bug("an error of a kind other than Format", message);
-    if (message.rfind(kName + ": ", 0) != 0) bug("an error message that does not start with the file name", message);
+    if (message.rfind(kName + ": ", 0) != 0)
+      bug("an error message that does not start with the file name", message);
     return;
   }
   // Accepted: what the reader promises to a caller must hold.
-  if (contents.fileBytes != input.size()) bug("fileBytes differs from the input size", std::to_string(contents.fileBytes));
+  if (contents.fileBytes != input.size())
+    bug("fileBytes differs from the input size", std::to_string(contents.fileBytes));
   if (contents.dag.depth < kMinDepth || contents.dag.depth > kMaxDepth ||
       static_cast<int>(contents.dag.interior.size()) != contents.dag.depth - 2)
-    bug("accepted a DAG whose level count does not match its depth", std::to_string(contents.dag.depth));
+    bug("accepted a DAG whose level count does not match its depth",
+        std::to_string(contents.dag.depth));
   if (!contents.transform.isValid()) bug("accepted an invalid world transform", "");
   // Consumers walk an accepted DAG without further checks; do so here, while
   // the tree it expands to stays small.
@@ -101,7 +105,8 @@ void resealChecksums(AlignedCopy& input) {
   std::memcpy(&header, b, sizeof header);
   const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
   const uint64_t entriesPresent = (size - kTableOffset) / sizeof(SectionEntry);
-  const uint64_t entries = header.sectionCount < entriesPresent ? header.sectionCount : entriesPresent;
+  const uint64_t entries =
+      header.sectionCount < entriesPresent ? header.sectionCount : entriesPresent;
   for (uint64_t i = 0; i < entries; ++i) {
     SectionEntry e;
     std::memcpy(&e, b + kTableOffset + i * sizeof e, sizeof e);
@@ -109,7 +114,8 @@ void resealChecksums(AlignedCopy& input) {
     e.checksum = XXH3_64bits(b + e.offset, e.length);
     std::memcpy(b + kTableOffset + i * sizeof e, &e, sizeof e);
   }
-  if (tableBytes <= size - kTableOffset) header.tableChecksum = XXH3_64bits(b + kTableOffset, tableBytes);
+  if (tableBytes <= size - kTableOffset)
+    header.tableChecksum = XXH3_64bits(b + kTableOffset, tableBytes);
   std::memcpy(b, &header, sizeof header);
   header.headerChecksum = XXH3_64bits(b, offsetof(FileHeader, headerChecksum));
   std::memcpy(b, &header, sizeof header);

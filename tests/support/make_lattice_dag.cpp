@@ -20,10 +20,13 @@ int main(int argc, char** argv) {
   }
   const int depth = std::atoi(argv[2]);
   const uint64_t leaf = std::strtoull(argv[3], nullptr, 16);
-  const std::vector<uint32_t> node = {0xff, 0, 0, 0, 0, 0, 0, 0, 0};  // 8 children, each node 0 of the next level
-  const std::span<const uint8_t> nodeBytes(reinterpret_cast<const uint8_t*>(node.data()), node.size() * 4);
+  const std::vector<uint32_t> node = {0xff, 0, 0, 0, 0,
+                                      0,    0, 0, 0};  // 8 children, each node 0 of the next level
+  const std::span<const uint8_t> nodeBytes(reinterpret_cast<const uint8_t*>(node.data()),
+                                           node.size() * 4);
   std::vector<svodag::LevelSource> levels(size_t(depth > 2 ? depth - 2 : 0), {nodeBytes, {}, 1});
-  levels.push_back({std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(&leaf), sizeof leaf), {}, 1});
+  levels.push_back(
+      {std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(&leaf), sizeof leaf), {}, 1});
   uint64_t voxels = uint64_t(std::popcount(leaf));
   for (int l = 0; l + 2 < depth; ++l) voxels *= 8;
   try {
