@@ -99,3 +99,5 @@ add_subdirectory(fuzz)
 add_test(NAME serve_viewer
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(serve_viewer PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME format_check
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
