@@ -34,6 +34,10 @@ add_subdirectory(pipeline)    # svodag::pipeline voxelize, octree, reduce, build
 add_subdirectory(render)      # svodag::render   ray traversal of the DAG, pictures
 add_subdirectory(service)     # svodag::service  svodag-serve: HTTP, the DAG catalogue, build jobs
 add_subdirectory(apps)        # the svodag command line and svodag-serve
+option(SVODAG_PYTHON "build the Python module (python/) with the rest, for its tests" ON)
+if(SVODAG_PYTHON)
+  add_subdirectory(python)    # svodag._svodag  numpy arrays of a .svdag, rays (docs/python.md)
+endif()
 
 enable_testing()
 add_subdirectory(tests)

@@ -1,0 +1,54 @@
+# The Python package's native module, svodag._svodag. Two ways in:
+# - from the project's CMakeLists (option SVODAG_PYTHON): built with the
+#   rest, into build/python/svodag beside a copy of the package's .py files,
+#   for the tests (tests/CMakeLists.txt) and `PYTHONPATH=build/python`;
+# - as the top-level project of `pip install ./python` (scikit-build-core,
+#   pyproject.toml): it adds the project below it, builds the libraries the
+#   module uses and the svodag command (which svodag.build runs), and
+#   installs them into the package.
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
+  cmake_minimum_required(VERSION 3.25)
+  project(svodag_python LANGUAGES CXX)
+  set(SVODAG_PYTHON OFF CACHE BOOL "" FORCE)  # this directory is added here, not again from below
+  # The libraries are shared (FindOpenVDB sets BUILD_SHARED_LIBS): the
+  # package holds them beside the module, which finds them there.
+  set(CMAKE_INSTALL_RPATH "$ORIGIN")
+  add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/.. svodag EXCLUDE_FROM_ALL)
+  set(standalone ON)
+else()
+  set(standalone OFF)
+endif()
+
+# The Debian interpreter by default: the one deploy/install-deps.sh gives
+# numpy and pytest (pip's build passes its own).
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 2.10 CONFIG REQUIRED)
+
+pybind11_add_module(_svodag src/module.cpp src/level_reader.cpp src/cells.cpp)
+target_link_libraries(_svodag PRIVATE svodag::render svodag::formats ${XXHASH_LIBRARY})
+target_include_directories(_svodag PRIVATE ${PROJECT_SOURCE_DIR})
+
+if(standalone)
+  install(TARGETS _svodag LIBRARY DESTINATION svodag)
+  install(TARGETS svodag_core svodag_formats svodag_render svodag_pipeline LIBRARY DESTINATION svodag)
+  set_target_properties(svodag PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS svodag RUNTIME DESTINATION svodag/bin)
+  return()
+endif()
+
+# In the build tree: the package as Python imports it, module and sources.
+set(package_dir ${CMAKE_CURRENT_BINARY_DIR}/svodag)
+set_target_properties(_svodag PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${package_dir})
+file(GLOB package_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/svodag/*)
+add_custom_target(svodag_python ALL
+  COMMAND ${CMAKE_COMMAND} -E copy_if_different ${package_files} ${package_dir}
+  DEPENDS _svodag
+  COMMENT "the svodag package into ${package_dir}")
+
+# The C++ side of the tests and the figures: what the module does, done by
+# the library directly (rays by the tracer, voxels by decodeDag).
+add_executable(svodag_python_reference tests/reference.cpp)
+target_link_libraries(svodag_python_reference PRIVATE svodag::render svodag::formats)

@@ -1,0 +1,298 @@
+// The svodag Python module's native part (svodag._svodag): a .svdag read
+// level by level (level_reader.h) from a file or from ranges fetched by a
+// Python function, its cells as numpy arrays, and rays through it on
+// threads with the GIL released. The Python package (src/svodag) wraps it.
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <mutex>
+#include <thread>
+
+#include "cells.h"
+#include "core/error.h"
+#include "core/parallel.h"
+#include "level_reader.h"
+#include "render/trace.h"
+
+namespace py = pybind11;
+
+namespace svodag::python {
+
+namespace {
+
+// Ranges fetched by a Python function fetch(offset, length) -> bytes (an HTTP
+// range request), kept for the life of the source. A range is fetched from
+// the multiple of 8 at or below its offset, so that the sections in it are
+// as aligned in memory as in the file.
+class FetchedSource final : public ByteSource {
+ public:
+  FetchedSource(uint64_t size, py::function fetch, std::string name)
+      : size_(size), fetch_(std::move(fetch)), name_(std::move(name)) {}
+  ~FetchedSource() override {
+    py::gil_scoped_acquire gil;
+    fetch_ = py::function();
+  }
+  uint64_t size() const override { return size_; }
+  std::span<const uint8_t> read(uint64_t offset, uint64_t length) override {
+    const uint64_t start = offset / 8 * 8, count = offset + length - start;
+    std::vector<uint64_t> chunk((count + 7) / 8);
+    {
+      py::gil_scoped_acquire gil;
+      const py::bytes got = fetch_(start, count);
+      const std::string_view bytes = got;
+      if (bytes.size() != count)
+        throw Error(ErrorKind::Io, name_ + ": asked for " + std::to_string(count) +
+                                       " bytes at byte " + std::to_string(start) + ", got " +
+                                       std::to_string(bytes.size()));
+      std::memcpy(chunk.data(), bytes.data(), count);
+    }
+    chunks_.push_back(std::move(chunk));
+    return {reinterpret_cast<const uint8_t*>(chunks_.back().data()) + (offset - start),
+            size_t(length)};
+  }
+
+ private:
+  uint64_t size_;
+  py::function fetch_;
+  std::string name_;
+  std::vector<std::vector<uint64_t>> chunks_;
+};
+
+// (N, 3) float64 rows, or one row of 3 shared by every ray.
+using Rows = py::array_t<double, py::array::c_style | py::array::forcecast>;
+size_t rowCount(const Rows& rows, const char* what) {
+  if (rows.ndim() == 1 && rows.shape(0) == 3) return 1;
+  if (rows.ndim() != 2 || rows.shape(1) != 3)
+    throw Error(ErrorKind::Usage, std::string(what) + ": want an (N, 3) array or one point of 3");
+  return size_t(rows.shape(0));
+}
+
+class NativeDag {
+ public:
+  explicit NativeDag(std::unique_ptr<LevelReader> reader) : reader_(std::move(reader)) {}
+
+  static std::unique_ptr<NativeDag> openFile(const std::string& path) {
+    py::gil_scoped_release release;
+    return std::make_unique<NativeDag>(
+        std::make_unique<LevelReader>(std::make_unique<MappedFileSource>(path), path));
+  }
+  static std::unique_ptr<NativeDag> openFetched(const std::string& name, uint64_t size,
+                                                py::function fetch) {
+    auto source = std::make_unique<FetchedSource>(size, std::move(fetch), name);
+    py::gil_scoped_release release;
+    return std::make_unique<NativeDag>(std::make_unique<LevelReader>(std::move(source), name));
+  }
+
+  const LevelReader& reader() const { return *reader_; }
+
+  void load(int count) {
+    py::gil_scoped_release release;
+    std::lock_guard lock(mutex_);
+    reader_->load(count);
+  }
+
+  int checkLevel(std::optional<int> level) const {
+    const int l = level.value_or(reader_->depth());
+    if (l < 1 || l > reader_->depth())
+      throw Error(ErrorKind::Usage, reader_->name() + ": level " + std::to_string(l) +
+                                        " outside [1, " + std::to_string(reader_->depth()) + "]");
+    return l;
+  }
+  CellBox checkBox(int level, std::optional<std::array<std::array<int64_t, 3>, 2>> box) const {
+    const int64_t n = int64_t{1} << level;
+    CellBox b{{0, 0, 0}, {n, n, n}};
+    if (box) {
+      b.lo = (*box)[0], b.hi = (*box)[1];
+      for (int a = 0; a < 3; ++a)
+        if (b.lo[a] > b.hi[a])
+          throw Error(ErrorKind::Usage,
+                      "box: the low corner is above the high corner on axis " + std::to_string(a));
+    }
+    return b;
+  }
+
+  py::array_t<int32_t> voxels(std::optional<int> levelArg,
+                              std::optional<std::array<std::array<int64_t, 3>, 2>> boxArg) {
+    const int level = checkLevel(levelArg);
+    const CellBox box = checkBox(level, boxArg);
+    load(levelsFor(level, reader_->depth()));
+    auto* xyz = new std::vector<int32_t>();
+    py::capsule owner(xyz, [](void* p) { delete static_cast<std::vector<int32_t>*>(p); });
+    {
+      py::gil_scoped_release release;
+      appendCells(reader_->view(), level, box, *xyz);
+      reader_->throwIfChanged();
+    }
+    return py::array_t<int32_t>({py::ssize_t(xyz->size() / 3), py::ssize_t(3)}, xyz->data(), owner);
+  }
+
+  py::array_t<bool> dense(std::array<std::array<int64_t, 3>, 2> boxArg,
+                          std::optional<int> levelArg) {
+    const int level = checkLevel(levelArg);
+    const CellBox box = checkBox(level, boxArg);
+    load(levelsFor(level, reader_->depth()));
+    py::array_t<bool> out({box.hi[0] - box.lo[0], box.hi[1] - box.lo[1], box.hi[2] - box.lo[2]});
+    auto* cells = reinterpret_cast<uint8_t*>(out.mutable_data());
+    {
+      py::gil_scoped_release release;
+      std::memset(cells, 0, size_t(out.size()));
+      markCells(reader_->view(), level, box, cells);
+      reader_->throwIfChanged();
+    }
+    return out;
+  }
+
+  py::array_t<bool> contains(const Rows& points, std::optional<int> levelArg) {
+    const int level = checkLevel(levelArg);
+    const size_t n = rowCount(points, "points");
+    load(levelsFor(level, reader_->depth()));
+    auto out = py::array_t<bool>(py::ssize_t(n));
+    const double* p = points.data();
+    bool* result = out.mutable_data();
+    const WorldTransform t = reader_->transform();
+    const double cell = std::ldexp(t.voxelSize, reader_->depth() - level);
+    {
+      py::gil_scoped_release release;
+      for (size_t i = 0; i < n; ++i) {
+        int64_t c[3];
+        bool finite = true;
+        for (int a = 0; a < 3; ++a) {
+          const double v = std::floor((p[3 * i + a] - t.origin[a]) / cell);
+          finite = finite && std::isfinite(v) && std::abs(v) < 0x1p62;
+          c[a] = finite ? int64_t(v) : -1;
+        }
+        result[i] = finite && cellOccupied(reader_->view(), level, c[0], c[1], c[2]);
+      }
+      reader_->throwIfChanged();
+    }
+    return out;
+  }
+
+  py::tuple raycast(const Rows& origins, const Rows& directions, double tMax, int threads) {
+    const size_t no = rowCount(origins, "origins"), nd = rowCount(directions, "directions");
+    if (no != 1 && nd != 1 && no != nd)
+      throw Error(ErrorKind::Usage,
+                  std::to_string(no) + " origins for " + std::to_string(nd) + " directions");
+    if (std::isnan(tMax)) throw Error(ErrorKind::Usage, "t_max is NaN");
+    const size_t n = std::max(no, nd);
+    load(reader_->levelCount());
+    const Tracer& tracer = dagTracer();
+    auto distance = py::array_t<double>(py::ssize_t(n));
+    auto hit = py::array_t<bool>(py::ssize_t(n));
+    py::array_t<int32_t> voxel({py::ssize_t(n), py::ssize_t(3)});
+    py::array_t<int8_t> normal({py::ssize_t(n), py::ssize_t(3)});
+    const double *o = origins.data(), *d = directions.data();
+    double* dist = distance.mutable_data();
+    bool* hits = hit.mutable_data();
+    int32_t* vox = voxel.mutable_data();
+    int8_t* nor = normal.mutable_data();
+    const WorldTransform t = reader_->transform();
+    for (size_t i = 0; i < nd; ++i) {
+      const double* di = d + 3 * i;
+      if (!std::isfinite(di[0]) || !std::isfinite(di[1]) || !std::isfinite(di[2]) ||
+          (di[0] == 0 && di[1] == 0 && di[2] == 0))
+        throw Error(ErrorKind::Usage, "direction " + std::to_string(i) + " is zero or not finite");
+    }
+    for (size_t i = 0; i < 3 * no; ++i)
+      if (!std::isfinite(o[i]))
+        throw Error(ErrorKind::Usage, "origin " + std::to_string(i / 3) + " is not finite");
+    {
+      py::gil_scoped_release release;
+      constexpr size_t kBatch = 64;  // rays traced together (Tracer::traceMany)
+      std::atomic<size_t> next{0};
+      if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+      threads = int(std::min<size_t>(size_t(threads), (n + kBatch - 1) / kBatch));
+      onThreads(std::max(threads, 1), [&](int) {
+        std::array<std::array<double, 3>, kBatch> vo, vd;
+        std::array<RayHit, kBatch> out;
+        for (size_t begin; (begin = next.fetch_add(kBatch)) < n;) {
+          const size_t count = std::min(kBatch, n - begin);
+          for (size_t k = 0; k < count; ++k) {
+            const double* oi = o + 3 * (no == 1 ? 0 : begin + k);
+            const double* di = d + 3 * (nd == 1 ? 0 : begin + k);
+            for (int a = 0; a < 3; ++a)
+              vo[k][a] = (oi[a] - t.origin[a]) / t.voxelSize, vd[k][a] = di[a] / t.voxelSize;
+          }
+          tracer.traceMany(RayBatch({vo.data(), count}, {vd.data(), count}), tMax, 0, 0,
+                           {out.data(), count});
+          for (size_t k = 0; k < count; ++k) {
+            const size_t i = begin + k;
+            const RayHit& h = out[k];
+            hits[i] = h.hit;
+            dist[i] = h.hit ? h.t : std::numeric_limits<double>::infinity();
+            for (int a = 0; a < 3; ++a) {
+              vox[3 * i + a] = h.hit ? int32_t(h.voxel[a]) : -1;
+              nor[3 * i + a] = h.hit && a == h.axis ? int8_t(h.normalSign) : int8_t(0);
+            }
+          }
+        }
+      });
+      reader_->throwIfChanged();
+    }
+    return py::make_tuple(distance, hit, voxel, normal);
+  }
+
+ private:
+  const Tracer& dagTracer() {
+    py::gil_scoped_release release;
+    std::lock_guard lock(mutex_);
+    if (!tracer_) tracer_ = makeDagTracer(reader_->view(), DagLayout::InPlace);
+    return *tracer_;
+  }
+
+  std::unique_ptr<LevelReader> reader_;
+  std::unique_ptr<Tracer> tracer_;
+  std::mutex mutex_;  // loads and the tracer, for threads that share a Dag
+};
+
+}  // namespace
+
+}  // namespace svodag::python
+
+PYBIND11_MODULE(_svodag, m) {
+  using svodag::python::NativeDag;
+  m.doc() = "The native part of the svodag package; use the svodag module.";
+  m.attr("__version__") = SVODAG_VERSION;
+  static py::exception<svodag::Error> error(m, "Error");
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const svodag::Error& e) {
+      py::object value = py::handle(error.ptr())(e.what());
+      value.attr("exit_code") = int(e.kind());
+      PyErr_SetObject(error.ptr(), value.ptr());
+    }
+  });
+  py::class_<NativeDag>(m, "NativeDag")
+      .def_static("open_file", &NativeDag::openFile, py::arg("path"))
+      .def_static("open_fetched", &NativeDag::openFetched, py::arg("name"), py::arg("size"),
+                  py::arg("fetch"))
+      .def_property_readonly("depth", [](const NativeDag& d) { return d.reader().depth(); })
+      .def_property_readonly("origin",
+                             [](const NativeDag& d) { return d.reader().transform().origin; })
+      .def_property_readonly("voxel_size",
+                             [](const NativeDag& d) { return d.reader().transform().voxelSize; })
+      .def_property_readonly("voxel_count",
+                             [](const NativeDag& d) { return d.reader().voxelCount(); })
+      .def_property_readonly("file_bytes",
+                             [](const NativeDag& d) { return d.reader().fileBytes(); })
+      .def_property_readonly(
+          "metadata_json", [](const NativeDag& d) { return py::bytes(d.reader().metadataJson()); })
+      .def_property_readonly("nodes_per_level",
+                             [](const NativeDag& d) { return d.reader().nodesPerLevel(); })
+      .def_property_readonly("levels_loaded",
+                             [](const NativeDag& d) { return d.reader().loaded(); })
+      .def("prefix_bytes",
+           [](const NativeDag& d, int count) { return d.reader().prefixBytes(count); })
+      .def("load", &NativeDag::load, py::arg("count"))
+      .def("voxels", &NativeDag::voxels, py::arg("level"), py::arg("box"))
+      .def("dense", &NativeDag::dense, py::arg("box"), py::arg("level"))
+      .def("contains", &NativeDag::contains, py::arg("points"), py::arg("level"))
+      .def("raycast", &NativeDag::raycast, py::arg("origins"), py::arg("directions"),
+           py::arg("t_max"), py::arg("threads"));
+}

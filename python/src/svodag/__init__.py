@@ -1,0 +1,211 @@
+"""Sparse voxel DAGs (.svdag files) as numpy arrays.
+
+    >>> import svodag
+    >>> dag = svodag.open("bunny.svdag")            # or "http://host:8080/dags/bunny.svdag"
+    >>> dag.depth, dag.voxel_count
+    >>> xyz = dag.voxels(level=8)                    # (N, 3) int32, a 256^3 grid
+    >>> distance, hit, voxel, normal = dag.raycast(origins, directions)
+
+See docs/python.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any, Callable, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _svodag
+from ._build import build
+from ._http import HttpRanges
+
+__all__ = ["Dag", "Error", "RayHits", "build", "open", "__version__"]
+__version__: str = _svodag.__version__
+
+Error = _svodag.Error
+Error.__doc__ = """A svodag failure, with the message the svodag command line gives for it
+(the file, the place and the fault). ``exit_code`` is the command line's
+exit code for it: 2 usage, 3 input, 4 format, 5 I/O, 6 inputs left out,
+7 limit, 70 internal."""
+
+Box = Tuple[Sequence[int], Sequence[int]]
+
+
+class RayHits(tuple):
+    """What :meth:`Dag.raycast` returns: ``(distance, hit, voxel, normal)``."""
+
+    __slots__ = ()
+
+    def __new__(cls, distance, hit, voxel, normal):
+        return super().__new__(cls, (distance, hit, voxel, normal))
+
+    distance = property(lambda self: self[0], doc="(N,) float64: t of the hit (origin + t * direction); inf on a miss")
+    hit = property(lambda self: self[1], doc="(N,) bool: the ray hit a voxel within t_max")
+    voxel = property(lambda self: self[2], doc="(N, 3) int32: the voxel hit; -1 on a miss")
+    normal = property(
+        lambda self: self[3],
+        doc="(N, 3) int8: the outward normal of the face entered (one of +-x, +-y, +-z); 0 on a miss or from inside",
+    )
+
+
+class Dag:
+    """An open .svdag file or URL. Use :func:`open`."""
+
+    def __init__(self, native: "_svodag.NativeDag", source: str, http: Optional[HttpRanges] = None):
+        self._native = native
+        self._http = http
+        self.source = source
+        """The path or URL it was opened from."""
+
+    def __repr__(self) -> str:
+        return f"<svodag.Dag {self.source!r} depth {self.depth}, {self.voxel_count} voxels>"
+
+    @property
+    def depth(self) -> int:
+        """The grid is 2**depth voxels per axis (3 to 21)."""
+        return self._native.depth
+
+    @property
+    def resolution(self) -> int:
+        """Voxels per axis: 2**depth."""
+        return 1 << self.depth
+
+    @property
+    def origin(self) -> np.ndarray:
+        """World coordinates of the grid's minimum corner, (3,) float64."""
+        return np.array(self._native.origin, dtype=np.float64)
+
+    @property
+    def voxel_size(self) -> float:
+        """Edge of one voxel in world units."""
+        return self._native.voxel_size
+
+    @property
+    def voxel_to_world(self) -> np.ndarray:
+        """(4, 4) affine matrix: world = M @ (i, j, k, 1), the voxel's minimum corner."""
+        m = np.eye(4)
+        m[:3, :3] *= self.voxel_size
+        m[:3, 3] = self.origin
+        return m
+
+    @property
+    def world_to_voxel(self) -> np.ndarray:
+        """(4, 4) affine matrix, the inverse of :attr:`voxel_to_world` (floor it for indices)."""
+        return np.linalg.inv(self.voxel_to_world)
+
+    def to_world(self, voxels: Any, level: Optional[int] = None) -> np.ndarray:
+        """World coordinates of the minimum corners of cells of ``level`` (default: voxels)."""
+        scale = self.voxel_size * (1 << (self.depth - self._level(level)))
+        return np.asarray(voxels, dtype=np.float64) * scale + self.origin
+
+    def to_voxel(self, points: Any, level: Optional[int] = None) -> np.ndarray:
+        """The cells of ``level`` (default: voxels) that hold world points, (N, 3) int64."""
+        scale = self.voxel_size * (1 << (self.depth - self._level(level)))
+        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / scale).astype(np.int64)
+
+    @property
+    def nodes_per_level(self) -> list:
+        """DAG nodes per level as the file's table says, root first, leaves (4x4x4 bricks) last."""
+        return list(self._native.nodes_per_level)
+
+    @property
+    def voxel_count(self) -> int:
+        """Occupied voxels at full resolution (the header's count; checked once every level is read)."""
+        return self._native.voxel_count
+
+    @property
+    def file_bytes(self) -> int:
+        """Size of the file."""
+        return self._native.file_bytes
+
+    @property
+    def metadata(self) -> dict:
+        """The file's JSON metadata (docs/format.md, section 6): tool, sources, parameters, statistics."""
+        return json.loads(self._native.metadata_json.decode("utf-8"))
+
+    @property
+    def attributes(self) -> dict:
+        """Per-voxel attributes the file holds, by name. Version 1 files hold none: {}."""
+        return {}
+
+    @property
+    def bytes_fetched(self) -> int:
+        """Bytes read over HTTP so far (0 for a local file)."""
+        return self._http.bytes_fetched if self._http else 0
+
+    def _level(self, level: Optional[int]) -> int:
+        return self.depth if level is None else int(level)
+
+    def voxels(self, level: Optional[int] = None, box: Optional[Box] = None) -> np.ndarray:
+        """The occupied cells of the 2**level grid, as an (N, 3) int32 array of (x, y, z), in Morton order.
+
+        ``level`` defaults to ``depth`` (the voxels themselves); a cell of a
+        coarser level is occupied when any voxel inside it is. Level L below
+        depth-1 reads only the file's first L levels (over HTTP, fetches only
+        them). ``box`` = ((x0, y0, z0), (x1, y1, z1)) keeps the cells with
+        x0 <= x < x1 (and so on), in that level's cells.
+        """
+        return self._native.voxels(level, _box(box))
+
+    def dense(self, box: Box, level: Optional[int] = None) -> np.ndarray:
+        """The cells of ``box`` at ``level`` (default: voxels) as a bool array indexed [x - x0, y - y0, z - z0]."""
+        return self._native.dense(_box(box), level)
+
+    def contains(self, points: Any, level: Optional[int] = None) -> np.ndarray:
+        """Whether each world point (an (N, 3) array) lies in an occupied cell of ``level`` (default: voxels).
+
+        A point belongs to the cell floor((p - origin) / cell_size): cells are
+        half-open, [i, i+1) per axis. Points outside the grid are False.
+        """
+        return self._native.contains(points, level)
+
+    def raycast(
+        self,
+        origins: Any,
+        directions: Any,
+        t_max: Optional[float] = None,
+        threads: Optional[int] = None,
+    ) -> RayHits:
+        """Casts rays origin + t * direction (world coordinates) through the voxels.
+
+        ``origins`` and ``directions`` are (N, 3) arrays, or one row of 3
+        shared by every ray. Only hits with t <= ``t_max`` count. Runs on
+        ``threads`` threads (default: one per core) with the GIL released.
+        Returns :class:`RayHits` (distance, hit, voxel, normal): distance is t
+        (the world distance when directions are unit vectors).
+        """
+        t = float("inf") if t_max is None else float(t_max)
+        return RayHits(*self._native.raycast(origins, directions, t, 0 if threads is None else int(threads)))
+
+    def load(self, level: Optional[int] = None) -> None:
+        """Reads and validates what ``level`` needs now (default: the whole file) instead of on first use."""
+        level = self._level(level)
+        self._native.load(level if level <= self.depth - 2 else self.depth - 1)
+
+
+def _box(box: Optional[Box]):
+    if box is None:
+        return None
+    lo, hi = box
+    lo, hi = [int(v) for v in lo], [int(v) for v in hi]
+    if len(lo) != 3 or len(hi) != 3:
+        raise Error("box: want ((x0, y0, z0), (x1, y1, z1))")
+    return (lo, hi)
+
+
+def open(path_or_url: Union[str, os.PathLike]) -> Dag:
+    """Opens a .svdag file (memory-mapped) or an http(s):// URL (read by range requests).
+
+    The header, section table and metadata are read and validated now; each
+    level is read and validated the first time something needs it, so a
+    coarse level of a large file costs only the bytes before it. A file that
+    fails validation raises :class:`Error` naming the file, the section and
+    the fault, as ``svodag verify`` does.
+    """
+    source = os.fspath(path_or_url)
+    if source.startswith(("http://", "https://")):
+        http = HttpRanges(source)
+        return Dag(_svodag.NativeDag.open_fetched(source, http.size, http.fetch), source, http)
+    return Dag(_svodag.NativeDag.open_file(source), source)

@@ -1,0 +1,70 @@
+"""A .svdag over HTTP(S), read by range requests (svodag-serve answers them)."""
+
+from __future__ import annotations
+
+import re
+import urllib.error
+import urllib.request
+
+from ._errors import IO, error
+
+_CONTENT_RANGE = re.compile(r"bytes (?:(\d+)-(\d+)|\*)/(\d+)")
+
+
+class HttpRanges:
+    """The file at ``url``: its size, and fetch(offset, length) -> bytes.
+
+    Every answer must be a 206 with the range asked for, and carry the ETag
+    (or Last-Modified) of the first: a file that changes on the server while
+    it is read is an Error, never a mix of two files.
+    """
+
+    def __init__(self, url: str, timeout: float = 60.0):
+        self.url = url
+        self.timeout = timeout
+        self.bytes_fetched = 0
+        self.requests = 0
+        self._identity = None
+        # The header's 80 bytes learn the size too (Content-Range); kept for
+        # the reader's first read.
+        self._first = b""
+        self.size = 0
+        body, total = self._get(0, 80, first=True)
+        self._first, self.size = body, total
+
+    def fetch(self, offset: int, length: int) -> bytes:
+        if offset == 0 and length <= len(self._first):
+            return self._first[:length]
+        return self._get(offset, length)[0]
+
+    def _get(self, offset: int, length: int, first: bool = False):
+        request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
+        try:
+            with urllib.request.urlopen(request, timeout=self.timeout) as answer:
+                status, headers, body = answer.status, answer.headers, answer.read()
+        except urllib.error.HTTPError as e:
+            if first and e.code == 416:  # a file shorter than the header
+                m = _CONTENT_RANGE.fullmatch(e.headers.get("Content-Range", "") or "")
+                if m:
+                    size = int(m.group(3))
+                    self._identity = e.headers.get("ETag") or e.headers.get("Last-Modified")
+                    return (self._get(0, size)[0] if size else b""), size
+            raise error(f"{self.url}: HTTP {e.code} {e.reason}", IO) from None
+        except (urllib.error.URLError, OSError) as e:
+            raise error(f"{self.url}: {getattr(e, 'reason', e)}", IO) from None
+        self.requests += 1
+        self.bytes_fetched += len(body)
+        if status != 206:
+            raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
+        m = _CONTENT_RANGE.fullmatch(headers.get("Content-Range", ""))
+        if not m or m.group(1) is None:
+            raise error(f"{self.url}: a range answer without a valid Content-Range", IO)
+        start, end, total = int(m.group(1)), int(m.group(2)), int(m.group(3))
+        identity = headers.get("ETag") or headers.get("Last-Modified")
+        if first:
+            self._identity = identity
+        elif identity != self._identity or total != self.size:
+            raise error(f"{self.url}: the file changed on the server while being read", IO)
+        if start != offset or len(body) != end - start + 1 or (len(body) != length and end + 1 != total):
+            raise error(f"{self.url}: asked for bytes {offset}-{offset + length - 1}, got {start}-{end}", IO)
+        return body, total
