@@ -17,6 +17,7 @@ packages=(
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
   python3 python3-yaml python3-venv time                      # time: /usr/bin/time -v for peak memory in bench/
   python3-matplotlib                # plots of the benchmarks in docs/
+  pybind11-dev python3-numpy python3-pytest python3-openvdb python3-pip  # python/: the module, its tests (OpenVDB reads the CLI's export)
 )
 
 missing=()

@@ -26,6 +26,7 @@ if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
 endif()
 find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 2.10 CONFIG REQUIRED)
+set(SVODAG_PYTHON_INTERPRETER ${Python_EXECUTABLE} CACHE INTERNAL "the interpreter the module is built for (tests/)")
 
 pybind11_add_module(_svodag src/module.cpp src/level_reader.cpp src/cells.cpp)
 target_link_libraries(_svodag PRIVATE svodag::render svodag::formats ${XXHASH_LIBRARY})

@@ -76,4 +76,11 @@ add_test(NAME deploy_files
 add_test(NAME slurm_array_build
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(slurm_array_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+if(SVODAG_PYTHON)
+  # The Python package (python/tests), on the module built in build/python.
+  add_test(NAME python_package
+    COMMAND ${SVODAG_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/python/tests)
+  set_tests_properties(python_package PROPERTIES ENVIRONMENT
+    "PYTHONPATH=${PROJECT_BINARY_DIR}/python;SVODAG_SOURCE_DIR=${PROJECT_SOURCE_DIR};SVODAG_CLI=$<TARGET_FILE:svodag>;SVODAG_SERVE=$<TARGET_FILE:svodag-serve>;SVODAG_REFERENCE=$<TARGET_FILE:svodag_python_reference>")
+endif()
 add_subdirectory(fuzz)
