@@ -1,0 +1,63 @@
+"""svodag.open on http:// URLs, against a live svodag-serve: range requests
+that fetch only the levels asked for."""
+
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import svodag
+from conftest import meshes
+
+
+@pytest.fixture(scope="module")
+def server(serve, built, tmp_path_factory):
+    root = tmp_path_factory.mktemp("dags")
+    shutil.copy(built(meshes()[0], 10), root / "bunny.svdag")
+    process = subprocess.Popen([serve, "--root", str(root), "--port", "0"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    line = process.stdout.readline()  # printed once it accepts connections
+    m = re.search(r"listening on (http://127\.0\.0\.1:\d+)", line)
+    if not m:
+        process.kill()
+        pytest.fail(f"svodag-serve did not start: {line!r} {process.stderr.read()}")
+    yield m.group(1), root
+    process.terminate()
+    process.wait(timeout=30)
+
+
+def test_a_coarse_level_fetches_only_its_prefix(server):
+    base, root = server
+    local = svodag.open(root / "bunny.svdag")
+    dag = svodag.open(f"{base}/v1/dags/bunny")
+    assert dag.depth == local.depth == 10 and dag.voxel_count == local.voxel_count
+    assert dag.metadata == local.metadata and dag.nodes_per_level == local.nodes_per_level
+    opened = dag.bytes_fetched  # header, table, metadata
+    coarse = dag.voxels(5)
+    assert np.array_equal(coarse, local.voxels(5))
+    assert dag.bytes_fetched < dag.file_bytes / 10
+    assert dag.bytes_fetched <= opened + dag._native.prefix_bytes(5) + 8
+    assert np.array_equal(dag.voxels(), local.voxels())  # then the rest, once
+    assert dag.bytes_fetched <= dag.file_bytes + opened
+    origins, directions = [[-1.0, -1.0, -1.0]] * 3, [[1.0, 1.1, 0.9], [1.0, 0.8, 1.0], [0.7, 1.0, 1.0]]
+    assert np.array_equal(dag.raycast(origins, directions).distance, local.raycast(origins, directions).distance)
+
+
+def test_a_missing_dag_is_an_error(server):
+    base, _ = server
+    with pytest.raises(svodag.Error, match=r"/v1/dags/nothing: HTTP 404") as e:
+        svodag.open(f"{base}/v1/dags/nothing")
+    assert e.value.exit_code == 5
+
+
+def test_a_file_replaced_while_read_is_an_error(server, built):
+    base, root = server
+    shutil.copy(built(meshes()[0], 9), root / "other.svdag")
+    dag = svodag.open(f"{base}/v1/dags/other")
+    shutil.copy(built(meshes()[0], 8), root / "tmp.svdag")
+    os.replace(root / "tmp.svdag", root / "other.svdag")
+    with pytest.raises(svodag.Error, match="/v1/dags/other: the file changed on the server while being read"):
+        dag.voxels()
