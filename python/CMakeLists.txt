@@ -30,7 +30,7 @@ set(SVODAG_PYTHON_INTERPRETER ${Python_EXECUTABLE} CACHE INTERNAL "the interpret
 
 pybind11_add_module(_svodag src/module.cpp src/level_reader.cpp src/cells.cpp)
 target_link_libraries(_svodag PRIVATE svodag::render svodag::formats ${XXHASH_LIBRARY})
-target_include_directories(_svodag PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_features(_svodag PRIVATE cxx_std_20)  # the project's standard, in either way in
 
 if(standalone)
   install(TARGETS _svodag LIBRARY DESTINATION svodag)
@@ -52,4 +52,5 @@ add_custom_target(svodag_python ALL
 # The C++ side of the tests and the figures: what the module does, done by
 # the library directly (rays by the tracer, voxels by decodeDag).
 add_executable(svodag_python_reference tests/reference.cpp)
+target_compile_features(svodag_python_reference PRIVATE cxx_std_20)
 target_link_libraries(svodag_python_reference PRIVATE svodag::render svodag::formats)
