@@ -123,6 +123,8 @@ class NativeDag {
     load(levelsFor(level, reader_->depth()));
     auto* xyz = new std::vector<int32_t>();
     py::capsule owner(xyz, [](void* p) { delete static_cast<std::vector<int32_t>*>(p); });
+    // Every voxel: their number is known, so the rows are written once, never moved.
+    if (level == reader_->depth() && !boxArg) xyz->reserve(3 * reader_->voxelCount());
     {
       py::gil_scoped_release release;
       appendCells(reader_->view(), level, box, *xyz);
