@@ -137,6 +137,8 @@ LevelReader::LevelReader(std::unique_ptr<ByteSource> source, std::string name)
   if (const std::string fault = metadataFault(metadata_); !fault.empty())
     fail(sectionName(m), fault);
   view_.depth = depth();
+  // Never reallocated: a thread may walk the levels loaded while another loads more.
+  view_.interior.reserve(levelCount());
   source_->throwIfChanged();
 }
 

@@ -95,6 +95,15 @@ def test_box_and_dense_agree_with_voxels(file):
         assert np.array_equal(rows(np.argwhere(dense) + lo), rows(every[inside]))
 
 
+def test_bad_levels_and_boxes_are_usage_errors(file):
+    dag = svodag.open(file)
+    for call in (lambda: dag.voxels(0), lambda: dag.voxels(DEPTH + 1), lambda: dag.dense(((0, 0), (1, 1))),
+                 lambda: dag.dense(((5, 0, 0), (4, 1, 1)))):
+        with pytest.raises(svodag.Error) as e:
+            call()
+        assert e.value.exit_code == 2
+
+
 def test_contains_world_points(file):
     dag = svodag.open(file)
     occupied = dag.voxels()

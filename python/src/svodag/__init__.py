@@ -19,6 +19,7 @@ import numpy as np
 
 from . import _svodag
 from ._build import build
+from ._errors import USAGE, error
 from ._http import HttpRanges
 
 __all__ = ["Dag", "Error", "RayHits", "build", "open", "__version__"]
@@ -191,7 +192,7 @@ def _box(box: Optional[Box]):
     lo, hi = box
     lo, hi = [int(v) for v in lo], [int(v) for v in hi]
     if len(lo) != 3 or len(hi) != 3:
-        raise Error("box: want ((x0, y0, z0), (x1, y1, z1))")
+        raise error("box: want ((x0, y0, z0), (x1, y1, z1))", USAGE)
     return (lo, hi)
 
 
