@@ -21,9 +21,10 @@ constexpr int brickY(int b) { return (b >> 1 & 1) | (b >> 4 & 1) << 1; }
 constexpr int brickZ(int b) { return (b >> 2 & 1) | (b >> 5 & 1) << 1; }
 
 // emit(x, y, z) for each occupied cell of `level` inside `box`, in Morton
-// order: children in octant order, bricks bit by bit.
-template <class Emit>
-void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
+// order: children in octant order, bricks bit by bit. Without Clip the box
+// is the whole grid and is not looked at (a third faster on every voxel).
+template <bool Clip, class Emit>
+void walkCells(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
   const int depth = dag.depth;
   const int lastInterior =
       std::min(level, depth - 2) - 1;  // the child masks of this level are read last
@@ -32,12 +33,12 @@ void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
       for (; mask != 0; mask &= mask - 1) {
         const int b = __builtin_ctzll(mask);
         const int64_t cx = x + brickX(b), cy = y + brickY(b), cz = z + brickZ(b);
-        if (inside(box, cx, cy, cz)) emit(cx, cy, cz);
+        if (!Clip || inside(box, cx, cy, cz)) emit(cx, cy, cz);
       }
     } else {  // depth - 1: a cell is one 2x2x2 octant of the brick, 8 bits of the mask
       for (int c = 0; c < 8; ++c) {
         const int64_t cx = x + (c & 1), cy = y + (c >> 1 & 1), cz = z + (c >> 2 & 1);
-        if ((mask >> (8 * c) & 0xff) != 0 && inside(box, cx, cy, cz)) emit(cx, cy, cz);
+        if ((mask >> (8 * c) & 0xff) != 0 && (!Clip || inside(box, cx, cy, cz))) emit(cx, cy, cz);
       }
     }
   };
@@ -51,7 +52,7 @@ void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
       const uint32_t child = node[ref++];
       const int64_t cx = x + (o & 1) * half, cy = y + (o >> 1 & 1) * half,
                     cz = z + (o >> 2 & 1) * half;
-      if (!overlaps(box, cx, cy, cz, half)) continue;
+      if (Clip && !overlaps(box, cx, cy, cz, half)) continue;
       if (l < lastInterior)
         self(self, l + 1, child, cx, cy, cz);
       else if (level <= depth - 2)
@@ -61,6 +62,17 @@ void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
     }
   };
   visit(visit, 0, 0, 0, 0, 0);
+}
+
+template <class Emit>
+void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
+  const int64_t n = int64_t{1} << level;
+  bool whole = true;
+  for (int a = 0; a < 3; ++a) whole = whole && box.lo[a] <= 0 && box.hi[a] >= n;
+  if (whole)
+    walkCells<false>(dag, level, box, emit);
+  else
+    walkCells<true>(dag, level, box, emit);
 }
 
 }  // namespace
