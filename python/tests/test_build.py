@@ -76,8 +76,11 @@ def test_ctrl_c_stops_the_build_and_the_same_call_continues(built, tmp_path):
     python.send_signal(signal.SIGINT)  # what the terminal sends on Ctrl-C
     assert python.communicate(timeout=60)[0].strip() == "interrupted"
     assert python.returncode == 0
-    with pytest.raises(ProcessLookupError):
-        os.kill(build_pid, 0)  # the build is gone
+    try:
+        os.kill(build_pid, signal.SIGKILL)  # the build is gone; if not, it must not outlive the test
+        pytest.fail("the build still runs after Ctrl-C")
+    except ProcessLookupError:
+        pass
     assert not out.exists() and work.is_dir()
     summary = svodag.build(mesh, out, depth=9, work=work, threads=1)
     assert summary["tiles_reused"] >= 3
