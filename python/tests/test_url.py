@@ -61,3 +61,21 @@ def test_a_file_replaced_while_read_is_an_error(server, built):
     os.replace(root / "tmp.svdag", root / "other.svdag")
     with pytest.raises(svodag.Error, match="/v1/dags/other: the file changed on the server while being read"):
         dag.voxels()
+
+
+def test_a_server_without_ranges_is_refused_not_downloaded(built, tmp_path):
+    import functools
+    import http.server
+    import threading
+
+    shutil.copy(built(meshes()[0], 8), tmp_path / "b.svdag")
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)  # answers 200 to a range request
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{httpd.server_address[1]}/b.svdag"
+        with pytest.raises(svodag.Error, match="answered 200 to a range request") as e:
+            svodag.open(url)
+        assert e.value.exit_code == 5
+    finally:
+        httpd.shutdown()

@@ -41,7 +41,10 @@ class HttpRanges:
         request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
         try:
             with urllib.request.urlopen(request, timeout=self.timeout) as answer:
-                status, headers, body = answer.status, answer.headers, answer.read()
+                status, headers = answer.status, answer.headers
+                if status != 206:  # refused before its body (the whole file, for a 200) is read
+                    raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
+                body = answer.read()
         except urllib.error.HTTPError as e:
             if first and e.code == 416:  # a file shorter than the header
                 m = _CONTENT_RANGE.fullmatch(e.headers.get("Content-Range", "") or "")
@@ -54,8 +57,6 @@ class HttpRanges:
             raise error(f"{self.url}: {getattr(e, 'reason', e)}", IO) from None
         self.requests += 1
         self.bytes_fetched += len(body)
-        if status != 206:
-            raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
         m = _CONTENT_RANGE.fullmatch(headers.get("Content-Range", ""))
         if not m or m.group(1) is None:
             raise error(f"{self.url}: a range answer without a valid Content-Range", IO)
