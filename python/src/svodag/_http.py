@@ -44,7 +44,7 @@ class HttpRanges:
                 status, headers = answer.status, answer.headers
                 if status != 206:  # refused before its body (the whole file, for a 200) is read
                     raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
-                body = answer.read()
+                body = answer.read(length + 1)  # no more than asked for is held, whatever the server sends
         except urllib.error.HTTPError as e:
             if first and e.code == 416:  # a file shorter than the header
                 m = _CONTENT_RANGE.fullmatch(e.headers.get("Content-Range", "") or "")
