@@ -34,7 +34,17 @@ target_compile_features(_svodag PRIVATE cxx_std_20)  # the project's standard, i
 
 if(standalone)
   install(TARGETS _svodag LIBRARY DESTINATION svodag)
-  install(TARGETS svodag_core svodag_formats svodag_render svodag_pipeline LIBRARY DESTINATION svodag)
+  # Every shared library of the folders the module and svodag link, found
+  # by type, so that a library added there later is installed too.
+  foreach(folder core formats pipeline render)
+    get_property(targets DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/../${folder} PROPERTY BUILDSYSTEM_TARGETS)
+    foreach(target ${targets})
+      get_target_property(type ${target} TYPE)
+      if(type STREQUAL "SHARED_LIBRARY")
+        install(TARGETS ${target} LIBRARY DESTINATION svodag)
+      endif()
+    endforeach()
+  endforeach()
   set_target_properties(svodag PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS svodag RUNTIME DESTINATION svodag/bin)
   return()
