@@ -11,6 +11,7 @@
 
 #include "core/morton.h"
 #include "core/svo.h"
+#include "core/vector.h"
 #include "core/voxel_set.h"
 #include "core/dag.h"
 #include "core/reduce.h"
@@ -23,10 +24,6 @@ namespace {
 using detail::decodeSlab;
 using detail::kNoSlab;
 using detail::Slab;
-
-double dot(const std::array<double, 3>& a, const std::array<double, 3>& b) {
-  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
 
 // Voxels within `thickness` of a surface given by its signed distance, in
 // a grid of 2^depth.
