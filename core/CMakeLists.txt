@@ -1,5 +1,6 @@
 add_library(svodag_core
   crash_point.cpp
+  interrupter.cpp
   dag.cpp
   reduce.cpp
   svo.cpp

@@ -32,8 +32,7 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
   while (beamCell < gridSize && !(double(beamCell) >= coneSlope * farT)) beamCell *= 2;
   const int tilesAcross = (camera.width + kTile - 1) / kTile;
   const int tiles = tilesAcross * ((camera.height + kTile - 1) / kTile);
-  const int threads = options.threads > 0 ? options.threads
-                                          : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(options.threads);
   std::atomic<int> nextTile{0};
   std::atomic<uint64_t> hits{0}, steps{0}, beams{0}, emptyBeams{0};
   auto work = [&](int worker) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "render/shading.h"
 
 namespace svodag {
@@ -37,8 +38,7 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
   // The primary rays, each beam's hits shaded as they come, once per sample
   // (each pass adds to the pixels, in sample order: the same sums on any
   // number of threads).
-  const int threads =
-      scene.threads > 0 ? scene.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = threadCount(scene.threads);
   Shader shader(tracer, transform, scene, camera, box, threads, image);
   PrimaryStats primary;
   for (int sample = 0; sample < scene.samples; ++sample) {

@@ -74,8 +74,8 @@ Scene parseScene(const std::string& text, const std::string& name,
     throw Error(ErrorKind::Usage,
                 name + ": not JSON: byte " + std::to_string(e.byte) + ": " + e.what());
   }
-  r.onlyKeys(j, "", {"dag", "camera", "width", "height", "effects", "lod", "beams", "samples",
-                  "threads"});
+  r.onlyKeys(j, "",
+             {"dag", "camera", "width", "height", "effects", "lod", "beams", "samples", "threads"});
   Scene scene;
   if (!j.contains("dag") || !j["dag"].is_string() || j["dag"].get<std::string>().empty())
     r.fail("dag", "expected the path of a .svdag file");
@@ -94,7 +94,8 @@ Scene parseScene(const std::string& text, const std::string& name,
   if (j.contains("samples")) {
     scene.samples = r.integer(j["samples"], "samples", 1, 64);
     const int n = int(std::lround(std::sqrt(scene.samples)));
-    if (n * n != scene.samples) r.fail("samples", "must be a square: 1, 4, 9, 16, 25, 36, 49 or 64");
+    if (n * n != scene.samples)
+      r.fail("samples", "must be a square: 1, 4, 9, 16, 25, 36, 49 or 64");
   }
   if (j.contains("threads")) scene.threads = r.integer(j["threads"], "threads", 0, 1024);
   if (j.contains("camera")) {

@@ -27,12 +27,12 @@ namespace svodag {
 
 struct RayHit {
   bool hit = false;
-  double t = 0;                          // distance along the (unnormalized) direction
-  std::array<int64_t, 3> voxel{};        // the voxel hit (the lowest corner of the cube, with a cone)
-  int64_t cubeSize = 1;                  // 1, or the edge of the cube a cone stopped at
-  int axis = 0;                          // the face it was entered through: normal = -sign(dir[axis]) e_axis
-  int normalSign = 0;                    // +1 or -1; 0 when the ray starts inside the voxel
-  uint64_t steps = 0;                    // traversal steps (children entered or crossed)
+  double t = 0;                    // distance along the (unnormalized) direction
+  std::array<int64_t, 3> voxel{};  // the voxel hit (the lowest corner of the cube, with a cone)
+  int64_t cubeSize = 1;            // 1, or the edge of the cube a cone stopped at
+  int axis = 0;        // the face it was entered through: normal = -sign(dir[axis]) e_axis
+  int normalSign = 0;  // +1 or -1; 0 when the ray starts inside the voxel
+  uint64_t steps = 0;  // traversal steps (children entered or crossed)
 };
 
 constexpr double kNoLimit = std::numeric_limits<double>::infinity();
@@ -48,8 +48,8 @@ struct VoxelBox {
 // Origin and direction in voxel units of the grid (world -> voxel is the
 // file's transform). A direction may have zero components; not all three.
 // Only hits at t <= tMax count (shadow and occlusion rays stop early).
-RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction,
-                double tMax = kNoLimit);
+RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin,
+                const std::array<double, 3>& direction, double tMax = kNoLimit);
 
 // The rays origin(i) + t * direction(i), i < size(), as traced together:
 // each of the two spans holds one element per ray, or a single one that
@@ -57,17 +57,25 @@ RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const s
 // direction). Both spans must outlive the batch.
 class RayBatch {
  public:
-  RayBatch(std::span<const std::array<double, 3>> origins, std::span<const std::array<double, 3>> directions)
-      : origins_(origins.data()), directions_(directions.data()), size_(std::max(origins.size(), directions.size())),
-        originStride_(origins.size() == 1 ? 0 : 1), directionStride_(directions.size() == 1 ? 0 : 1) {
+  RayBatch(std::span<const std::array<double, 3>> origins,
+           std::span<const std::array<double, 3>> directions)
+      : origins_(origins.data()),
+        directions_(directions.data()),
+        size_(std::max(origins.size(), directions.size())),
+        originStride_(origins.size() == 1 ? 0 : 1),
+        directionStride_(directions.size() == 1 ? 0 : 1) {
     if (origins.empty() || directions.empty()) size_ = 0;
-    if ((origins.size() != 1 && origins.size() != size_) || (directions.size() != 1 && directions.size() != size_))
-      throw Error(ErrorKind::Internal, "RayBatch: " + std::to_string(origins.size()) + " origins for " +
-                                           std::to_string(directions.size()) + " directions");
+    if ((origins.size() != 1 && origins.size() != size_) ||
+        (directions.size() != 1 && directions.size() != size_))
+      throw Error(ErrorKind::Internal, "RayBatch: " + std::to_string(origins.size()) +
+                                           " origins for " + std::to_string(directions.size()) +
+                                           " directions");
   }
   size_t size() const { return size_; }
   const std::array<double, 3>& origin(size_t i) const { return origins_[i * originStride_]; }
-  const std::array<double, 3>& direction(size_t i) const { return directions_[i * directionStride_]; }
+  const std::array<double, 3>& direction(size_t i) const {
+    return directions_[i * directionStride_];
+  }
 
  private:
   const std::array<double, 3>* origins_;
@@ -98,9 +106,12 @@ class Tracer {
   // ray's cache misses overlap another's steps, or, for the tracing layout,
   // in the lanes of vector registers. Rays that start near each other gain
   // most: a beam of primary rays, or the shadow rays from its hits.
-  virtual void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const {
-    if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
-    for (size_t i = 0; i < rays.size(); ++i) hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
+  virtual void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                         std::span<RayHit> hits) const {
+    if (hits.size() < rays.size())
+      throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+    for (size_t i = 0; i < rays.size(); ++i)
+      hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
   }
   // A distance from `origin` within which no set voxel lies in the pyramid
   // spanned by the four unit directions `corners` (in order around it),
@@ -109,7 +120,8 @@ class Tracer {
   // that no ray inside it hits. Rays of one tile of pixels share it and
   // skip the empty space before it (Laine and Karras's beam optimization,
   // made exact). A tracer that cannot tell returns 0.
-  virtual double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
+  virtual double beamStart(const std::array<double, 3>& origin,
+                           const std::array<std::array<double, 3>, 4>& corners,
                            int64_t cellSize) const {
     return 0;
   }
@@ -120,13 +132,16 @@ class Tracer {
   // What smooth normals are estimated from (render/shading.h): one descent
   // for the eight. A tracer that cannot tell returns nothing, and its
   // pictures keep face normals.
-  virtual std::optional<std::array<uint64_t, 8>> bricksAt(const std::array<int64_t, 3>& corner) const {
+  virtual std::optional<std::array<uint64_t, 8>> bricksAt(
+      const std::array<int64_t, 3>& corner) const {
     return std::nullopt;
   }
   // The colour (linear RGB in [0, 1]) of the voxel a primary ray hit, where
   // the structure carries colours; nothing where it does not (no .svdag
   // does yet). Lambert shading takes it as the surface's albedo.
-  virtual std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const { return std::nullopt; }
+  virtual std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const {
+    return std::nullopt;
+  }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
   // What rays are clipped to: cubes of 1/128 of the grid (VoxelBox).
@@ -150,13 +165,15 @@ enum class DagLayout { InPlace, Tracing };
 // vector registers (the same hits and steps, faster); otherwise, and for
 // rays with a cone, 4 walks in turn for a DAG far larger than the
 // last-level cache (where they wait on memory), else 1.
-std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace, int interleave = 0);
+std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout = DagLayout::InPlace,
+                                      int interleave = 0);
 
 // Over the bytes of encodeXxx (formats/encodings.h) for a grid of `depth`,
 // which must outlive the tracer and be a valid encoding (decode() checks).
 // The breadth-first SVO stores child masks only; to find a child the tracer
 // keeps a rank index (one u64 per 8 nodes: the children before them), which
 // bytes() counts. Encoding::MaskPointerDag is the .svdag levels again.
-std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth);
+std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes,
+                                          int depth);
 
 }  // namespace svodag

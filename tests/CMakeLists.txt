@@ -18,6 +18,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
@@ -26,6 +27,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/workdir_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
@@ -35,6 +37,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/service/jobs_test.cpp
   ${PROJECT_SOURCE_DIR}/service/paths_test.cpp
   ${PROJECT_SOURCE_DIR}/service/server_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/viewer_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
@@ -76,6 +79,8 @@ add_test(NAME serve_attack
           $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME cancel_resumes
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/limits_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume
@@ -90,4 +95,16 @@ add_test(NAME deploy_files
 add_test(NAME slurm_array_build
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(slurm_array_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+if(SVODAG_PYTHON)
+  # The Python package (python/tests), on the module built in build/python.
+  add_test(NAME python_package
+    COMMAND ${SVODAG_PYTHON_INTERPRETER} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/python/tests)
+  set_tests_properties(python_package PROPERTIES ENVIRONMENT
+    "PYTHONPATH=${PROJECT_BINARY_DIR}/python;SVODAG_SOURCE_DIR=${PROJECT_SOURCE_DIR};SVODAG_CLI=$<TARGET_FILE:svodag>;SVODAG_SERVE=$<TARGET_FILE:svodag-serve>;SVODAG_REFERENCE=$<TARGET_FILE:svodag_python_reference>")
+endif()
 add_subdirectory(fuzz)
+add_test(NAME serve_viewer
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+set_tests_properties(serve_viewer PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME format_check
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})

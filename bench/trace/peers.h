@@ -10,16 +10,13 @@
 #include <thread>
 #include <vector>
 
+#include "core/parallel.h"  // threadCount
 #include "core/voxel_set.h"
 #include "core/world.h"
 #include "formats/mesh/mesh.h"
 #include "render/render.h"
 
 namespace svodag::bench {
-
-inline int threadCount(int threads) {
-  return threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-}
 
 // Runs `work` on `threads` threads (this one among them) and returns the
 // wall seconds from the first start to the last finish.
@@ -47,9 +44,11 @@ class EmbreePeer {
  public:
   explicit EmbreePeer(const TriangleMesh& mesh);  // world coordinates
   ~EmbreePeer();
-  PeerResult tracePrimary(const CameraRays& camera, const WorldTransform& transform, int threads) const;
+  PeerResult tracePrimary(const CameraRays& camera, const WorldTransform& transform,
+                          int threads) const;
   // Shadow rays (rtcOccluded1) from each primary hit towards `sun`.
-  PeerResult traceShadow(const CameraRays& camera, const WorldTransform& transform, const Vec3& sun, int threads) const;
+  PeerResult traceShadow(const CameraRays& camera, const WorldTransform& transform, const Vec3& sun,
+                         int threads) const;
 
  private:
   struct State;

@@ -1,0 +1,312 @@
+#!/usr/bin/python3
+# The viewer page (GET /view/{id}) in Debian's headless Chromium, WebGL2 on
+# SwiftShader, driven by Selenium through a proxy that counts the DAG's
+# bytes the server sends and holds the stream once they would pass 5 % of
+# the file. Checks, against `svodag render` of the same camera:
+#   - held there, the page has drawn a whole picture of the levels it got
+#     (every pixel the full picture hits is hit: a coarse cube holds its voxels);
+#   - released, once every level is in: >= 99 % of the pixels agree on hit or
+#     miss and >= 95 % of the pixels both hit agree on every channel within
+#     kShadeTolerance of 255;
+#   - the index (GET /) shows the DAG's preview, linking to its view;
+#   - orbited by a mouse drag, the picture is the CPU's of the orbited
+#     camera (the page's URL fragment), by the same measure, and it changed;
+#     the up arrow raises the camera by 5 degrees; two fingers apart zoom in;
+#   - the save button saves the picture drawn;
+#   - a GPU memory budget below the file stops the stream at the deepest
+#     level that fits, the page says so, and its picture is whole;
+#   - no message in the browser's console.
+#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR
+import http.client
+import http.server
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import urllib.parse
+
+import numpy as np
+from PIL import Image
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.keys import Keys
+
+base, svodag, dag_file, dag_id, work = sys.argv[1:6]
+upstream = urllib.parse.urlparse(base)
+kSize = 256
+kFirstPictureShare = 0.05
+kShadeTolerance = 2  # of 255, per channel: 8-bit rounding of float32 against float64 shading
+kBackground = np.array([28, 30, 36])  # render/shading.cpp's sky, 8-bit
+file_bytes = os.path.getsize(dag_file)
+
+
+def fail(message):
+    print(f"view_test: FAIL: {message}", file=sys.stderr)
+    sys.exit(1)
+
+
+class Counter:
+    lock = threading.Lock()
+    dag_bytes = 0  # body bytes of GET /v1/dags/{id} (ranges or whole) sent to the page
+    requests = []  # (path, range, bytes)
+    holding = False  # a request for the DAG's bytes waits for `release`
+    release = threading.Event()
+
+
+class Proxy(http.server.BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, *args):
+        pass
+
+    def do_GET(self):
+        self.forward("GET")
+
+    def do_HEAD(self):
+        self.forward("HEAD")
+
+    def forward(self, method):
+        is_dag = urllib.parse.urlparse(self.path).path == f"/v1/dags/{dag_id}"
+        wanted = self.headers.get("Range", "")
+        if is_dag and not Counter.release.is_set():
+            m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
+            length = int(m.group(2)) - int(m.group(1)) + 1 if m else file_bytes
+            with Counter.lock:
+                over = Counter.dag_bytes + length > kFirstPictureShare * file_bytes
+                Counter.holding = over
+            if over:
+                Counter.release.wait()
+        headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection", "keep-alive")}
+        connection = http.client.HTTPConnection(upstream.hostname, upstream.port, timeout=60)
+        connection.request(method, self.path, headers=headers)
+        response = connection.getresponse()
+        body = response.read()
+        connection.close()
+        if is_dag:
+            with Counter.lock:
+                Counter.dag_bytes += len(body)
+                Counter.requests.append((self.path, wanted, len(body)))
+        self.send_response_only(response.status)
+        for k, v in response.getheaders():
+            if k.lower() not in ("connection", "keep-alive", "transfer-encoding", "content-length"):
+                self.send_header(k, v)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        if method != "HEAD":
+            self.wfile.write(body)
+
+
+proxy = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Proxy)
+proxy.daemon_threads = True
+threading.Thread(target=proxy.serve_forever, daemon=True).start()
+page_base = f"http://127.0.0.1:{proxy.server_address[1]}"
+
+options = webdriver.ChromeOptions()
+options.binary_location = "/usr/bin/chromium"
+for a in ["--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
+          "--window-size=600,500", "--force-device-scale-factor=1", f"--user-data-dir={work}/chromium"]:
+    options.add_argument(a)
+options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+downloads = f"{work}/downloads"
+os.makedirs(downloads, exist_ok=True)
+options.add_experimental_option("prefs", {"download.default_directory": downloads, "download.prompt_for_download": False})
+driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+
+
+def state():
+    return driver.execute_script("return window.viewerState || null")
+
+
+def wait_for(what, predicate, seconds=120):
+    # Bounded only against a hang: each condition follows from what the page was given.
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        s = state()
+        if s and s.get("error"):
+            fail(f"the page says: {s['error']}")
+        if s and predicate(s):
+            return s
+        time.sleep(0.05)
+    fail(f"the page never got to {what}: {json.dumps(state())[:600]}")
+
+
+def canvas():
+    # The canvas as the page drew it (preserveDrawingBuffer), read through a 2D canvas.
+    data = driver.execute_script(
+        "const c = document.getElementById('view'); const t = document.createElement('canvas');"
+        "t.width = c.width; t.height = c.height; const g = t.getContext('2d'); g.drawImage(c, 0, 0);"
+        "return Array.from(g.getImageData(0, 0, c.width, c.height).data);")
+    return np.array(data, dtype=np.int64).reshape(kSize, kSize, 4)[:, :, :3]
+
+
+def camera_of(fragment):
+    values = dict(urllib.parse.parse_qsl(fragment.lstrip("#")))
+    return {k: float(values[k]) for k in ("az", "el", "dist", "tx", "ty", "tz", "fov")}
+
+
+def cpu_picture(camera, name):
+    # camera.js's orbit camera as a scene's position, target and up.
+    az, el = math.radians(camera["az"]), math.radians(camera["el"])
+    target = [camera["tx"], camera["ty"], camera["tz"]]
+    to_camera = [math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)]
+    position = [t + c * camera["dist"] for t, c in zip(target, to_camera)]
+    scene = {"dag": os.path.abspath(dag_file), "width": kSize, "height": kSize, "lod": 1,
+             "camera": {"position": position, "target": target, "up": [0, 1, 0], "fov": camera["fov"]}}
+    with open(f"{work}/{name}.json", "w") as f:
+        json.dump(scene, f)
+    subprocess.run([svodag, "render", f"{work}/{name}.json", "-o", f"{work}/{name}.png"], check=True, capture_output=True)
+    return np.asarray(Image.open(f"{work}/{name}.png").convert("RGB")).astype(np.int64)
+
+
+def hits(picture):
+    return np.abs(picture - kBackground).sum(axis=2) > 0
+
+
+def compare(gpu, cpu, what):
+    hit_gpu, hit_cpu = hits(gpu), hits(cpu)
+    hit_agree = float((hit_gpu == hit_cpu).mean())
+    both = hit_gpu & hit_cpu
+    shade_agree = float((np.abs(gpu - cpu).max(axis=2)[both] <= kShadeTolerance).mean()) if both.any() else 0.0
+    print(f"view_test: {what}: {hit_cpu.mean() * 100:.1f} % of the pixels hit; hit or miss agree on {hit_agree * 100:.2f} %, "
+          f"shade within {kShadeTolerance}/255 on {shade_agree * 100:.2f} %")
+    if hit_cpu.mean() < 0.05:
+        fail(f"{what}: the CPU picture shows almost nothing; the camera is wrong")
+    if hit_agree < 0.99:
+        fail(f"{what}: hit or miss agree on {hit_agree * 100:.2f} % of the pixels, not 99 %")
+    if shade_agree < 0.95:
+        fail(f"{what}: shade agrees on {shade_agree * 100:.2f} % of the pixels, not 95 %")
+
+
+try:
+    # The index: the DAG with its preview, linking to its view.
+    driver.get(f"{page_base}/")
+    deadline = time.time() + 120
+    preview = None
+    while time.time() < deadline and not preview:
+        preview = driver.execute_script(
+            f"const a = document.querySelector('a[href=\"/view/{dag_id}\"]'); const i = a && a.querySelector('img');"
+            "return i && i.complete && i.naturalWidth > 0 ? [i.naturalWidth, a.textContent] : null;")
+        time.sleep(0.05)
+    if not preview:
+        fail(f"the index shows no preview linking to /view/{dag_id}")
+    print(f"view_test: the index links to /view/{dag_id} with a {preview[0]} pixel wide preview (\"{preview[1]}\")")
+
+    # A camera of its own, not the fit one: the test does not depend on how the page frames.
+    meta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{dag_id}/meta"], check=True, capture_output=True).stdout)
+    header = meta["header"]
+    centre = [o + header["voxel_size"] * (2 ** header["depth"]) / 2 for o in header["origin"]]
+    start = {"az": 30, "el": 15, "dist": 2.2 * header["voxel_size"] * 2 ** header["depth"],
+             "tx": centre[0], "ty": centre[1], "tz": centre[2], "fov": 30}
+    fragment = "#" + "&".join(f"{k}={v!r}" for k, v in start.items())
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}{fragment}")
+
+    # Held: the page has drawn what it got, at most 5 % of the file.
+    # (The page asks for the next level once the last is in the texture, so
+    # a request held means every level before it is.)
+    def caught_up(s):
+        with Counter.lock:
+            forwarded = Counter.dag_bytes if Counter.holding else -1
+        return (s["bytesLoaded"] == forwarded and s["levelsLoaded"] > 0 and len(s["frames"]) > 0
+                and s["frames"][-1]["levels"] == s["levelsLoaded"])
+    held = wait_for("the levels before the hold", caught_up)
+    coarse = canvas()
+    first, count = held["frames"][0], held["levelCount"]
+    with Counter.lock:
+        sent = Counter.dag_bytes
+    print(f"view_test: first picture from {first['levels']} of {count} levels ({first['bytes']} bytes); held at "
+          f"{held['levelsLoaded']} levels, {sent} of {file_bytes} bytes ({100 * sent / file_bytes:.2f} %) sent by the server")
+    if sent > kFirstPictureShare * file_bytes or first["bytes"] > sent:
+        fail(f"the first picture came after {sent} bytes, over 5 % of {file_bytes}")
+    if first["levels"] < 1:
+        fail("the page drew a picture before any level was in")
+    if held["levelsLoaded"] >= count:
+        fail("the stream was not held before its last level: the test proves nothing")
+
+    Counter.release.set()
+    done = wait_for("every level", lambda s: s["done"] and s["frames"][-1]["levels"] == s["levelCount"])
+    if done["budgetStop"]:
+        fail(f"the default budget stopped the stream: {done['budgetStop']}")
+    full = canvas()
+    cpu = cpu_picture(start, "cpu")
+    compare(full, cpu, "every level")
+    covered = float(hits(coarse)[hits(cpu)].mean())
+    print(f"view_test: the first picture covers {covered * 100:.2f} % of the full picture's hits")
+    if covered < 0.99:
+        fail(f"the first picture covers only {covered * 100:.2f} % of what the full one hits: not a whole picture")
+
+    # Orbit with the mouse: the page's URL then holds the camera it draws.
+    view = driver.find_element("id", "view")
+    ActionChains(driver).move_to_element(view).click_and_hold().move_by_offset(60, 20).release().perform()
+    orbited = wait_for("the orbited picture", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                       and s["frames"][-1]["camera"] != fragment)
+    moved = camera_of(orbited["frames"][-1]["camera"])
+    if abs(moved["az"] - start["az"]) < 1:
+        fail(f"the drag did not orbit: {moved}")
+    after = canvas()
+    compare(after, cpu_picture(moved, "orbited"), f"orbited to azimuth {moved['az']:.1f}, elevation {moved['el']:.1f}")
+    changed = float((hits(after) != hits(full)).mean())
+    if changed < 0.01:
+        fail(f"orbiting changed only {changed * 100:.2f} % of the pixels")
+
+    # The save button: the picture as drawn, as a PNG.
+    driver.find_element("id", "save").click()
+    saved = f"{downloads}/{dag_id}.png"
+    deadline = time.time() + 60
+    while not os.path.exists(saved) and time.time() < deadline:  # Chromium renames it into place whole
+        time.sleep(0.05)
+    if not os.path.exists(saved):
+        fail("the save button saved no picture")
+    if not np.array_equal(np.asarray(Image.open(saved).convert("RGB")).astype(np.int64), after):
+        fail("the saved picture is not the one drawn")
+
+    # A key orbits too: up is 5 degrees of elevation.
+    ActionChains(driver).send_keys_to_element(view, Keys.ARROW_UP).perform()
+    keyed = wait_for("the picture after a key", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                     and s["frames"][-1]["camera"] != orbited["frames"][-1]["camera"])
+    if abs(camera_of(keyed["frames"][-1]["camera"])["el"] - moved["el"] - 5) > 1e-6:
+        fail(f"the up arrow did not raise the camera by 5 degrees: {keyed['frames'][-1]['camera']}")
+
+    # Touch: two fingers moving apart zoom in (a pinch), and nothing else.
+    rect = driver.execute_script("const r = document.getElementById('view').getBoundingClientRect(); return [r.x, r.y, r.width, r.height];")
+    cx, cy = rect[0] + rect[2] / 2, rect[1] + rect[3] / 2
+    touch = lambda kind, spread: driver.execute_cdp_cmd("Input.dispatchTouchEvent", {"type": kind, "touchPoints": [] if kind == "touchEnd" else [
+        {"x": cx - spread, "y": cy, "id": 1}, {"x": cx + spread, "y": cy, "id": 2}]})
+    before = camera_of(driver.execute_script("return location.hash"))
+    touch("touchStart", 20)
+    for spread in (30, 40, 50):
+        touch("touchMove", spread)
+    touch("touchEnd", 0)
+    pinched = wait_for("the picture after a pinch", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash")
+                       and camera_of(s["frames"][-1]["camera"])["dist"] != before["dist"])
+    after_pinch = camera_of(pinched["frames"][-1]["camera"])
+    ratio = after_pinch["dist"] / before["dist"]
+    if abs(ratio - 0.4) > 1e-6 or abs(after_pinch["az"] - before["az"]) > 1e-6 or abs(after_pinch["el"] - before["el"]) > 1e-6:
+        fail(f"a pinch from 40 to 100 pixels should bring the camera 2.5 times nearer and not orbit: {before} -> {after_pinch}")
+
+    # A GPU memory budget that holds the coarse levels only: the stream stops
+    # at the deepest level that fits, says so, and the picture is whole.
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&budget=0.25{fragment}")
+    budgeted = wait_for("the end of a budgeted stream", lambda s: s["done"] and len(s["frames"]) > 0
+                        and s["frames"][-1]["levels"] == s["levelsLoaded"])
+    print(f"view_test: with a budget of 0.25 MB: {budgeted['levelsLoaded']} of {budgeted['levelCount']} levels; "
+          f"\"{budgeted['budgetStop']}\"")
+    if not (0 < budgeted["levelsLoaded"] < budgeted["levelCount"]) or "stopped at" not in (budgeted["budgetStop"] or ""):
+        fail(f"the budget did not stop the stream: {json.dumps(budgeted)[:400]}")
+    shown = driver.find_element("id", "status").text
+    if "stopped at" not in shown:
+        fail(f"the page does not say the budget stopped it: \"{shown}\"")
+    covered = float(hits(canvas())[hits(cpu)].mean())
+    if covered < 0.99:
+        fail(f"the budgeted picture covers only {covered * 100:.2f} % of the full picture's hits")
+
+    messages = driver.get_log("browser")
+    if messages:
+        fail("the browser's console says: " + "; ".join(m["message"] for m in messages))
+    print(f"view_test: ok ({len(Counter.requests)} requests for the DAG's bytes)")
+finally:
+    driver.quit()
