@@ -8,11 +8,13 @@ add_library(svodag_formats
   mesh/indexed_mesh.cpp
   mesh/mapped_file.cpp
   mesh/mesh.cpp
+  mesh/mtl.cpp
   mesh/obj.cpp
   mesh/off.cpp
   mesh/ply.cpp
   mesh/polygon.cpp
   mesh/stl.cpp
+  mesh/surface_colour.cpp
   mesh/text_scan.cpp
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp

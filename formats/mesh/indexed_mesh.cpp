@@ -95,23 +95,29 @@ class FaceTriangles {
 
   void clear() { resolved_ = nullptr; }
 
-  // The next triangle's vertex indices (kBad where an index was bad); false
-  // when the face has no more.
-  bool next(std::array<int64_t, 3>& t) {
+  // The next triangle's vertex indices (kBad where an index was bad) and
+  // which of the face's corners they are; false when the face has no more.
+  bool next(std::array<int64_t, 3>& t, std::array<size_t, 3>& corners) {
     if (!resolved_) return false;
     const std::vector<int64_t>& r = *resolved_;
-    if (strip_) return nextOfStrip(r, t);
-    if (!split_.fan) {
+    if (strip_) {
+      if (!nextOfStrip(r, corners)) return false;
+    } else if (!split_.fan) {
       if (next_ >= split_.triangles.size()) return false;
       const auto& c = split_.triangles[next_++];
-      t = {r[c[0]], r[c[1]], r[c[2]]};
-      return true;
+      corners = {c[0], c[1], c[2]};
+    } else {
+      if (next_ == 0) next_ = 1;
+      if (next_ + 1 >= r.size()) return false;
+      corners = {0, next_, next_ + 1};
+      ++next_;
     }
-    if (next_ == 0) next_ = 1;
-    if (next_ + 1 >= r.size()) return false;
-    t = {r[0], r[next_], r[next_ + 1]};
-    ++next_;
+    t = {r[corners[0]], r[corners[1]], r[corners[2]]};
     return true;
+  }
+  bool next(std::array<int64_t, 3>& t) {
+    std::array<size_t, 3> corners;
+    return next(t, corners);
   }
 
   void addWarnings(const std::string& path, std::vector<std::string>& out) const {
@@ -125,16 +131,16 @@ class FaceTriangles {
  private:
   // Triangles (k, k+1, k+2) of each run between restarts, every other one
   // turned; those with a repeated vertex (the joins of strips) have no area.
-  bool nextOfStrip(const std::vector<int64_t>& r, std::array<int64_t, 3>& t) {
+  bool nextOfStrip(const std::vector<int64_t>& r, std::array<size_t, 3>& c) {
     while (next_ + 2 < r.size()) {
       const size_t k = next_++;
       if (r[k] == kRestart || r[k + 1] == kRestart || r[k + 2] == kRestart) {
         if (r[k] == kRestart) runStart_ = k + 1;
         continue;
       }
-      t = (k - runStart_) % 2 == 0 ? std::array<int64_t, 3>{r[k], r[k + 1], r[k + 2]}
-                                   : std::array<int64_t, 3>{r[k + 1], r[k], r[k + 2]};
-      if (t[0] >= 0 && (t[0] == t[1] || t[1] == t[2] || t[0] == t[2])) continue;
+      c = (k - runStart_) % 2 == 0 ? std::array<size_t, 3>{k, k + 1, k + 2} : std::array<size_t, 3>{k + 1, k, k + 2};
+      const int64_t t0 = r[c[0]], t1 = r[c[1]], t2 = r[c[2]];
+      if (t0 >= 0 && (t0 == t1 || t1 == t2 || t0 == t2)) continue;
       return true;
     }
     return false;
@@ -167,18 +173,21 @@ class IndexedTriangleStream final : public TriangleStream {
       : TriangleStream(path),
         parser_(std::move(parser)),
         skipBad_(options.skipBad),
+        colour_(options.colour && parser_->readsColour()),
         vertices_(options.vertexMemoryBudget, options.temporaryDirectory) {
     vertices_.reserve(parser_->vertexCountHint());
   }
 
   size_t next(std::vector<Triangle>& out, size_t max) override {
     out.clear();
+    colours_.clear();
     Point3 vertex;
     std::array<int64_t, 3> t;
+    std::array<size_t, 3> corners;
     const auto vertexAt = [this](uint64_t i) -> const Point3& { return vertices_[i]; };
     while (out.size() < max) {
-      if (face_.next(t)) {
-        emit(out, t);
+      if (face_.next(t, corners)) {
+        emit(out, t, corners);
         continue;
       }
       if (ended_) break;
@@ -187,8 +196,10 @@ class IndexedTriangleStream final : public TriangleStream {
           // Under skipBad a NaN vertex is kept, and the triangles using it dropped.
           if (!skipBad_ && !isFinite(vertex)) rejectVertex(*parser_);
           vertices_.push(vertex);
+          if (LinearRgb c; colour_ && parser_->vertexColour(c)) vertexColours_.push_back(c);
           break;
         case IndexedMeshParser::Item::Polygon:
+          if (colour_) parser_->polygonSurface(surface_);
           if (resolvePolygon(*parser_, written_, vertices_.size(), skipBad_, resolved_)) {
             face_.startPolygon(*parser_, resolved_, vertexAt);
           } else {
@@ -197,6 +208,7 @@ class IndexedTriangleStream final : public TriangleStream {
           }
           break;
         case IndexedMeshParser::Item::Strip:
+          if (colour_) parser_->polygonSurface(surface_);
           resolveStrip(*parser_, written_, vertices_.size(), skipBad_, resolved_);
           face_.startStrip(resolved_);
           break;
@@ -210,6 +222,8 @@ class IndexedTriangleStream final : public TriangleStream {
   }
 
   uint64_t skippedTriangles() const override { return skipped_; }
+  const std::vector<SurfaceColour>* colours() const override { return colour_ ? &colours_ : nullptr; }
+  std::vector<TextureRef> textures() const override { return parser_->textures(); }
 
   std::vector<std::string> warnings() const override {
     std::vector<std::string> all = parser_->warnings();
@@ -218,7 +232,7 @@ class IndexedTriangleStream final : public TriangleStream {
   }
 
  private:
-  void emit(std::vector<Triangle>& out, const std::array<int64_t, 3>& t) {
+  void emit(std::vector<Triangle>& out, const std::array<int64_t, 3>& t, const std::array<size_t, 3>& corners) {
     if (t[0] < 0 || t[1] < 0 || t[2] < 0) {
       ++skipped_;
       return;
@@ -230,10 +244,31 @@ class IndexedTriangleStream final : public TriangleStream {
       return;
     }
     out.push_back(triangle);
+    if (colour_) colours_.push_back(surfaceOf(t, corners));
+  }
+
+  // A face's own colour, else its vertices' (PLY's per-face colour wins).
+  SurfaceColour surfaceOf(const std::array<int64_t, 3>& t, const std::array<size_t, 3>& corners) const {
+    SurfaceColour s;
+    if (surface_.coloured) {
+      s.coloured = true;
+      s.corner = {surface_.colour, surface_.colour, surface_.colour};
+      s.texture = surface_.texture;
+      if (s.texture >= 0)
+        for (int k = 0; k < 3; ++k) s.uv[size_t(k)] = surface_.uv[corners[size_t(k)]];
+    } else if (!vertexColours_.empty()) {
+      s.coloured = true;
+      for (int k = 0; k < 3; ++k) s.corner[size_t(k)] = vertexColours_[static_cast<uint64_t>(t[size_t(k)])];
+    }
+    return s;
   }
 
   std::unique_ptr<IndexedMeshParser> parser_;
   bool skipBad_;
+  bool colour_;
+  std::vector<LinearRgb> vertexColours_;  // one per vertex, when vertices have colour
+  IndexedMeshParser::PolygonSurface surface_;  // of the face being split
+  std::vector<SurfaceColour> colours_;         // of the last batch
   VertexStore vertices_;
   std::vector<int64_t> written_;
   std::vector<int64_t> resolved_;  // the face being split, across calls

@@ -37,6 +37,22 @@ class IndexedMeshParser {
   // The vertex count when the file states it up front (0 when it does not).
   virtual uint64_t vertexCountHint() const { return 0; }
 
+  // Colour (docs/colour.md); a parser that reads none keeps these defaults.
+  // Whether the format can give colours at all (then the stream hands them out).
+  virtual bool readsColour() const { return false; }
+  // The colour of the vertex next() returned last, when vertices have one.
+  virtual bool vertexColour(LinearRgb& colour) const { return false; }
+  // The surface of the polygon next() returned last: `s.coloured` false when
+  // it has none; with a texture, `uv` holds one entry per corner.
+  struct PolygonSurface {
+    bool coloured = false;
+    LinearRgb colour{};  // a flat colour, or the texture's factor
+    int32_t texture = -1;
+    std::vector<std::array<float, 2>> uv;
+  };
+  virtual void polygonSurface(PolygonSurface& s) const { s.coloured = false, s.texture = -1, s.uv.clear(); }
+  virtual std::vector<TextureRef> textures() const { return {}; }
+
   Indexing indexing() const { return indexing_; }
   // What the parser accepted but doubts, one message each ("scan.ply:3: ...").
   const std::vector<std::string>& warnings() const { return warnings_; }

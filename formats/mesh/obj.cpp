@@ -1,12 +1,19 @@
 // Wavefront OBJ: "v x y z" vertices and "f" polygons, whose corners may be
 // written v, v/vt, v//vn or v/vt/vn with 1-based or negative (counted back
-// from the latest vertex) indices. Everything else - texture coordinates,
-// normals, groups, materials, smoothing - plays no part in the shape and is
-// skipped. A face may only use the vertices before it, so one pass suffices.
+// from the latest vertex) indices. For colour (unless ReadOptions::colour is
+// off): "vt" texture coordinates, "mtllib" material libraries (mtl.h) and
+// "usemtl"; normals, groups and smoothing play no part and are skipped. A
+// face may only use the vertices before it, so one pass suffices.
+#include <unistd.h>
+
+#include <cstring>
+#include <filesystem>
+#include <map>
 #include <string_view>
 
 #include "formats/mesh/indexed_mesh.h"
 #include "formats/mesh/mapped_file.h"
+#include "formats/mesh/mtl.h"
 #include "formats/mesh/readers.h"
 #include "formats/mesh/text_scan.h"
 
@@ -16,8 +23,9 @@ namespace {
 
 class ObjParser final : public IndexedMeshParser {
  public:
-  explicit ObjParser(const MeshSource& source)
+  ObjParser(const MeshSource& source, bool colour)
       : IndexedMeshParser(Indexing::FromOneOrBack),
+        colour_(colour),
         path_(source.path),
         file_(source),
         lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
@@ -46,6 +54,10 @@ class ObjParser final : public IndexedMeshParser {
         lastWasFace_ = true;
         return Item::Polygon;
       }
+      if (!colour_) continue;
+      if (keyword == "vt") readTexCoord(p, end);
+      else if (keyword == "mtllib") readLibraries(p, end);
+      else if (keyword == "usemtl") useMaterial(p, end);
     }
     file_.throwIfChanged();  // grown or rewritten while read: what was read is not the file
     return Item::End;
@@ -64,16 +76,88 @@ class ObjParser final : public IndexedMeshParser {
 
   void readFace(const char* p, const char* end, std::vector<int64_t>& polygon) {
     polygon.clear();
+    const bool textured = colour_ && material_ && material_->texture >= 0;
+    surface_.uv.clear();
     for (p = text::skipBlanks(p, end); p < end && *p != '#'; p = text::skipBlanks(p, end)) {
       const char* corner = p;
       int64_t index = 0;
-      // Only the position index, before any '/', matters here.
+      // The position index, before any '/'; the texture coordinate's after it.
       if (!text::parseInt(p, end, index) || (p < end && *p != '/' && !text::isSpace(*p)))
         fail("face " + std::to_string(faceIndex_) + ": " + text::quoteWord(corner, end) + " is not a vertex index");
       polygon.push_back(index);
+      if (textured) surface_.uv.push_back(cornerTexCoord(p, end, corner));
       p = text::wordEnd(p, end);
     }
+    surface_.coloured = colour_ && material_;
+    surface_.colour = material_ ? material_->kd : LinearRgb{};
+    surface_.texture = textured ? material_->texture : -1;
   }
+
+  // The texture coordinate that the corner at `corner` names after its '/' (p is past the vertex index).
+  std::array<float, 2> cornerTexCoord(const char* p, const char* end, const char* corner) {
+    int64_t written = 0;
+    const std::string what = "face " + std::to_string(faceIndex_) + ": corner " + text::quoteWord(corner, end);
+    if (p >= end || *p != '/' || !(++p, text::parseInt(p, end, written)))
+      fail(what + " has no texture coordinate, and its material '" + materialName_ + "' has a texture (" +
+           textures_[size_t(material_->texture)].place + ")");
+    const int64_t count = int64_t(texCoords_.size());
+    const int64_t index = written > 0 ? written - 1 : written < 0 ? count + written : -1;
+    if (index < 0 || index >= count)
+      fail(what + ": texture coordinate index " + std::to_string(written) + " out of range (" + std::to_string(count) +
+           " texture coordinates)");
+    return texCoords_[size_t(index)];
+  }
+
+  void readTexCoord(const char* p, const char* end) {
+    std::array<float, 2> uv{};
+    for (float& c : uv) {
+      double value = 0;
+      p = text::skipBlanks(p, end);
+      if (!text::parseDouble(p, end, value)) fail("vt: expected 2 numbers");
+      if (!std::isfinite(value)) fail("vt: texture coordinate is NaN or infinite");
+      c = float(value);
+    }
+    texCoords_.push_back(uv);
+  }
+
+  void readLibraries(const char* p, const char* end) {
+    const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
+    for (std::string_view name = text::nextWord(p, end); !name.empty(); name = text::nextWord(p, end)) {
+      const std::string library = (folder / std::string(name)).string();
+      // OBJ files often travel without their MTL: the shape is still read, uncoloured.
+      if (::access(library.c_str(), R_OK) != 0) {
+        warn(where() + ": material library " + library + ": " + std::strerror(errno) + "; its materials are uncoloured");
+        continue;
+      }
+      readMtl(library, materials_, textures_);
+    }
+    material_ = nullptr;  // a library read again may have moved its materials
+    if (auto found = materials_.find(materialName_); found != materials_.end()) material_ = &found->second;
+  }
+
+  void useMaterial(const char* p, const char* end) {
+    materialName_ = std::string(text::nextWord(p, end));
+    const auto found = materials_.find(materialName_);
+    material_ = found == materials_.end() ? nullptr : &found->second;
+    if (!material_ && unknownMaterials_++ == 0)
+      warn(where() + ": usemtl '" + materialName_ + "': no such material in the libraries read before it; its faces are "
+                     "uncoloured (the first such usemtl)");
+  }
+
+ public:
+  bool readsColour() const override { return colour_; }
+  void polygonSurface(PolygonSurface& s) const override { s = surface_; }
+  std::vector<TextureRef> textures() const override { return textures_; }
+
+ private:
+  bool colour_;
+  std::vector<std::array<float, 2>> texCoords_;
+  std::map<std::string, MtlMaterial> materials_;
+  std::vector<TextureRef> textures_;
+  std::string materialName_;
+  const MtlMaterial* material_ = nullptr;  // of the latest usemtl
+  uint64_t unknownMaterials_ = 0;
+  PolygonSurface surface_;                 // of the face read last
 
   std::string path_;
   MappedFile file_;
@@ -85,11 +169,11 @@ class ObjParser final : public IndexedMeshParser {
 }  // namespace
 
 std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const ReadOptions& options) {
-  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source), options);
+  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour), options);
 }
 
 TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings) {
-  ObjParser parser(MeshSource{path, std::nullopt});
+  ObjParser parser(MeshSource{path, std::nullopt}, /*colour=*/false);
   return collectIndexedMesh(parser, path, warnings);
 }
 

@@ -315,6 +315,7 @@ class PlyParser final : public IndexedMeshParser {
       }
       if (axisProperty_[0] < 0 || axisProperty_[1] < 0 || axisProperty_[2] < 0)
         throwInputError(path_ + ": the vertex element lacks an x, y or z property");
+      findColour(v, vertexColour_);
     }
     if (faceElement_ >= 0) {
       const PlyElement& f = elements_[size_t(faceElement_)];
@@ -324,8 +325,84 @@ class PlyParser final : public IndexedMeshParser {
           indexProperty_ = int(k);
         }
       if (indexProperty_ < 0) throwInputError(path_ + ": the face element has no vertex_indices list");
+      findColour(f, faceColour_);
     }
   }
+
+  // red, green, blue (or diffuse_red ...) of an element; an alpha is read
+  // by no one (docs/colour.md). All three or none.
+  struct ColourProperties {
+    int property[3] = {-1, -1, -1};
+    uint64_t offset[3] = {0, 0, 0};  // within a fixed-size binary record
+    double raw[3] = {0, 0, 0};       // of the record read last, as written
+    bool present() const { return property[0] >= 0; }
+  };
+
+  // Colour properties that cannot be read as one (some of the three, a list,
+  // an odd type) leave the element uncoloured, with a warning: the shape
+  // still reads as it did before colour.
+  void findColour(const PlyElement& e, ColourProperties& colour) {
+    static const char* const names[3][2] = {{"red", "diffuse_red"}, {"green", "diffuse_green"}, {"blue", "diffuse_blue"}};
+    uint64_t offset = 0;
+    std::string fault;
+    for (size_t k = 0; k < e.properties.size(); ++k) {
+      const PlyProperty& p = e.properties[k];
+      for (int c = 0; c < 3; ++c)
+        if (p.name == names[c][0] || p.name == names[c][1]) {
+          if (p.isList) fault = "colour property '" + p.name + "' is a list";
+          else if (p.type != PlyType::UInt8 && p.type != PlyType::UInt16 && p.type != PlyType::Float32 &&
+                   p.type != PlyType::Float64)
+            fault = "colour property '" + p.name + "' is neither uchar, ushort, float nor double";
+          if (colour.property[c] >= 0) duplicateProperty(e, p.name);
+          colour.property[c] = int(k);
+          colour.offset[c] = offset;
+        }
+      offset += p.isList ? 0 : plyTypeSize(p.type);
+    }
+    const int found = (colour.property[0] >= 0) + (colour.property[1] >= 0) + (colour.property[2] >= 0);
+    if (found != 0 && found != 3) fault = "some of red, green and blue but not all three";
+    if (fault.empty()) return;
+    warn(path_ + ":" + std::to_string(e.headerLine) + ": element '" + e.name + "': " + fault + "; read without colour");
+    colour = ColourProperties{};
+  }
+
+  // The colour of the record read last, decoded to linear light: integers
+  // are sRGB codes over their range, floats sRGB in [0, 1].
+  bool linearColour(const PlyElement& e, const ColourProperties& colour, LinearRgb& out) const {
+    if (!colour.present()) return false;
+    for (int c = 0; c < 3; ++c) {
+      const PlyType t = e.properties[size_t(colour.property[c])].type;
+      const double scale = t == PlyType::UInt8 ? 255.0 : t == PlyType::UInt16 ? 65535.0 : 1.0;
+      out[size_t(c)] = srgbToLinear(float(colour.raw[c] / scale));
+    }
+    return true;
+  }
+
+  void checkColour(const PlyElement& e, const ColourProperties& colour) const {
+    for (int c = 0; c < 3; ++c)
+      if (colour.present() && !std::isfinite(colour.raw[c]))
+        throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": colour '" +
+                        e.properties[size_t(colour.property[c])].name + "' is NaN or infinite");
+  }
+
+  // Loads colour values of the property `k` just read at `at`.
+  void noteColour(ColourProperties& colour, size_t k, double value) {
+    for (int c = 0; c < 3; ++c)
+      if (int(k) == colour.property[c]) colour.raw[c] = value;
+  }
+
+ public:
+  bool readsColour() const override { return vertexColour_.present() || faceColour_.present(); }
+  bool vertexColour(LinearRgb& colour) const override {
+    return vertexElement_ >= 0 && linearColour(elements_[size_t(vertexElement_)], vertexColour_, colour);
+  }
+  void polygonSurface(PolygonSurface& s) const override {
+    s.texture = -1;
+    s.uv.clear();
+    s.coloured = faceElement_ >= 0 && linearColour(elements_[size_t(faceElement_)], faceColour_, s.colour);
+  }
+
+ private:
 
   // Which of two would be meant cannot be told.
   [[noreturn]] void duplicateProperty(const PlyElement& e, const std::string& name) const {
@@ -380,6 +457,12 @@ class PlyParser final : public IndexedMeshParser {
       need(e, record, e.fixedBytes);
       for (int a = 0; a < 3; ++a)
         vertex[a] = loadAsDouble(e.properties[size_t(axisProperty_[a])].type, record + axisOffset_[a], swap_);
+      if (vertexColour_.present()) {
+        for (int c = 0; c < 3; ++c)
+          vertexColour_.raw[c] = loadAsDouble(e.properties[size_t(vertexColour_.property[c])].type,
+                                              record + vertexColour_.offset[c], swap_);
+        checkColour(e, vertexColour_);
+      }
       p_ += e.fixedBytes;
       return;
     }
@@ -392,8 +475,10 @@ class PlyParser final : public IndexedMeshParser {
       need(e, record, plyTypeSize(p.type));
       for (int a = 0; a < 3; ++a)
         if (int(k) == axisProperty_[a]) vertex[a] = loadAsDouble(p.type, p_, swap_);
+      noteColour(vertexColour_, k, loadAsDouble(p.type, p_, swap_));
       p_ += plyTypeSize(p.type);
     }
+    checkColour(e, vertexColour_);
   }
 
   void readFace(const PlyElement& e, std::vector<int64_t>& polygon) {
@@ -406,6 +491,7 @@ class PlyParser final : public IndexedMeshParser {
       const PlyProperty& p = e.properties[k];
       if (!p.isList) {
         need(e, record, plyTypeSize(p.type));
+        noteColour(faceColour_, k, loadAsDouble(p.type, p_, swap_));
         p_ += plyTypeSize(p.type);
       } else if (int(k) != indexProperty_) {
         p_ += binaryListLength(e, p, record) * plyTypeSize(p.type);
@@ -424,6 +510,7 @@ class PlyParser final : public IndexedMeshParser {
         }
       }
     }
+    checkColour(e, faceColour_);
   }
 
   void skipElement(const PlyElement& e) {
@@ -521,16 +608,20 @@ class PlyParser final : public IndexedMeshParser {
       int axis = -1;
       for (int a = 0; a < 3; ++a)
         if (int(k) == axisProperty_[a]) axis = a;
+      const bool isColour = std::count(vertexColour_.property, vertexColour_.property + 3, int(k)) > 0;
       if (axis >= 0) vertex[axis] = asciiNumber(e);
+      else if (isColour) noteColour(vertexColour_, k, asciiNumber(e));
       else asciiSkipWord(e);
     }
+    checkColour(e, vertexColour_);
   }
 
   void readAsciiFace(const PlyElement& e, std::vector<int64_t>& polygon) {
     for (size_t k = 0; k < e.properties.size(); ++k) {
       const PlyProperty& p = e.properties[k];
       if (!p.isList) {
-        asciiSkipWord(e);
+        if (std::count(faceColour_.property, faceColour_.property + 3, int(k)) > 0) noteColour(faceColour_, k, asciiNumber(e));
+        else asciiSkipWord(e);
       } else if (int(k) != indexProperty_) {
         for (uint64_t n = asciiListLength(e); n > 0; --n) asciiSkipWord(e);
       } else {
@@ -538,6 +629,7 @@ class PlyParser final : public IndexedMeshParser {
         for (int64_t& index : polygon) index = asciiInteger(e);
       }
     }
+    checkColour(e, faceColour_);
   }
 
   std::string path_;
@@ -553,6 +645,7 @@ class PlyParser final : public IndexedMeshParser {
   int axisProperty_[3] = {-1, -1, -1};
   uint64_t axisOffset_[3] = {0, 0, 0};  // within a fixed-size binary record
   int indexProperty_ = -1;
+  ColourProperties vertexColour_, faceColour_;
   const char* p_ = nullptr;
   const char* recordStart_ = nullptr;  // of the ASCII vertex or face being read
   size_t current_ = 0;   // element being read

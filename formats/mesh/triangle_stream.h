@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/vector.h"
+#include "formats/mesh/surface_colour.h"
 
 namespace svodag {
 
@@ -24,6 +25,8 @@ struct ReadOptions {
   uint64_t vertexMemoryBudget = uint64_t{1} << 30;
   // Where such temporary files go (default: the system temporary directory).
   std::string temporaryDirectory;
+  // Read the surface's colour where the format has one (--no-colour: false).
+  bool colour = true;
 };
 
 class TriangleStream {
@@ -42,6 +45,13 @@ class TriangleStream {
   // format, a count it corrected, polygons that are not planar), one message
   // each naming the file and the place; complete once next() returned 0.
   virtual std::vector<std::string> warnings() const { return {}; }
+
+  // The colours of the triangles next() returned last, one each, in order;
+  // null when the reader reads no colour (the format has none, or
+  // ReadOptions::colour is off). A triangle may still be uncoloured.
+  virtual const std::vector<SurfaceColour>* colours() const { return nullptr; }
+  // The textures SurfaceColour::texture indexes; complete once next() returned 0.
+  virtual std::vector<TextureRef> textures() const { return {}; }
 
   const std::string& path() const { return path_; }
 

@@ -83,11 +83,13 @@ set(mesh_fuzz_sources
   ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mtl.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/off.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/ply.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/stl.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.cpp
@@ -98,6 +100,8 @@ set(mesh_fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
   ${PROJECT_SOURCE_DIR}/core/crash_point.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/mtl.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.h

@@ -1,0 +1,102 @@
+#include "formats/mesh/mtl.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+
+#include "core/error.h"
+#include "formats/mesh/mapped_file.h"
+#include "formats/mesh/readers.h"
+#include "formats/mesh/text_scan.h"
+
+namespace svodag {
+
+namespace {
+
+// The number of values each map option takes (MTL spec, "Options for texture map statements").
+int optionArity(std::string_view option) {
+  if (option == "-blendu" || option == "-blendv" || option == "-cc" || option == "-clamp" ||
+      option == "-boost" || option == "-texres" || option == "-imfchan" || option == "-bm")
+    return 1;
+  if (option == "-mm") return 2;
+  return -1;
+}
+
+}  // namespace
+
+void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
+             std::vector<TextureRef>& textures) {
+  MappedFile file(MeshSource{path, std::nullopt});
+  text::LineReader lines(path, text::textStart(path, file.begin(), file.end()), file.end(),
+                         /*joinContinuations=*/true);
+  const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+  MtlMaterial* current = nullptr;
+  std::string_view line;
+  while (lines.next(line)) {
+    const std::string where = path + ":" + std::to_string(lines.lineNumber());
+    const char* end = line.data() + line.size();
+    const char* p = line.data();
+    const std::string_view keyword = text::nextWord(p, end);
+    if (keyword == "newmtl") {
+      const std::string name(text::nextWord(p, end));
+      if (name.empty()) throwInputError(where + ": newmtl without a name");
+      current = &materials[name];
+      *current = MtlMaterial{};
+      continue;
+    }
+    if (keyword != "Kd" && keyword != "map_Kd") continue;
+    if (!current) throwInputError(where + ": " + std::string(keyword) + " before any newmtl");
+    if (keyword == "Kd") {
+      for (float& c : current->kd) {
+        double value = 0;
+        p = text::skipBlanks(p, end);
+        if (!text::parseDouble(p, end, value) || !std::isfinite(value))
+          throwInputError(where + ": Kd needs 3 finite numbers");
+        c = float(std::clamp(value, 0.0, 1.0));
+      }
+      continue;
+    }
+    TextureRef texture;
+    texture.place = where;
+    for (;;) {
+      p = text::skipBlanks(p, end);
+      const char* word = p;
+      const std::string_view option = text::nextWord(p, end);
+      if (option.empty() || option[0] != '-') {
+        p = word;
+        break;
+      }
+      // Offsets and scales of the coordinates would change the colours: refused, not ignored.
+      if (option == "-o" || option == "-s" || option == "-t")
+        throwInputError(where + ": map_Kd option " + std::string(option) +
+                        " (a texture offset or scale) is not supported");
+      const int arity = optionArity(option);
+      if (arity < 0)
+        throwInputError(where + ": map_Kd option " + std::string(option) + " is not known");
+      for (int k = 0; k < arity; ++k) {
+        const std::string_view value = text::nextWord(p, end);
+        if (value.empty())
+          throwInputError(where + ": map_Kd option " + std::string(option) + " lacks its value");
+        if (option == "-clamp") {
+          if (value != "on" && value != "off") throwInputError(where + ": -clamp takes on or off");
+          texture.wrapU = texture.wrapV = value == "on" ? WrapMode::Clamp : WrapMode::Repeat;
+        }
+      }
+    }
+    // The file name is the rest of the line: names may hold spaces.
+    std::string name(text::skipBlanks(p, end), end);
+    while (!name.empty() && text::isBlank(name.back())) name.pop_back();
+    if (name.empty()) throwInputError(where + ": map_Kd without a file name");
+    std::replace(name.begin(), name.end(), '\\', '/');  // exporters on Windows
+    texture.path = std::filesystem::path(name).is_absolute() ? name : (folder / name).string();
+    if (::access(texture.path.c_str(), R_OK) != 0)
+      throwInputError(where + ": texture " + texture.path + ": " + std::strerror(errno));
+    current->texture = int32_t(textures.size());
+    textures.push_back(std::move(texture));
+  }
+}
+
+}  // namespace svodag

@@ -1,0 +1,43 @@
+#pragma once
+// The colour of a mesh's surface, per triangle, as the readers give it
+// (docs/colour.md): a linear-light colour at each corner, optionally times a
+// texture looked up at the corners' texture coordinates. Colours on disk are
+// sRGB (PLY, MTL, glTF's COLOR_0 aside): the readers decode them once, here.
+#include <array>
+#include <cstdint>
+#include <string>
+
+namespace svodag {
+
+using LinearRgb = std::array<float, 3>;  // linear light, each channel in [0, 1]
+
+// The sRGB transfer function and its inverse (IEC 61966-2-1), on [0, 1].
+float srgbToLinear(float encoded);
+float linearToSrgb(float linear);
+// The nearest 8-bit sRGB code of a linear value (clamped to [0, 1]).
+uint8_t linearToSrgb8(float linear);
+// An 8-bit sRGB code decoded, from a table.
+float srgb8ToLinear(uint8_t code);
+
+// How texture coordinates outside [0, 1] are taken (MTL's -clamp, glTF's samplers).
+enum class WrapMode : uint8_t { Repeat, Clamp, Mirror };
+
+// A texture image a mesh names: read when the colours are computed, so a
+// reader of the shape alone never opens it.
+struct TextureRef {
+  std::string path;   // as resolved against the file that names it
+  std::string place;  // where it is named, for messages: "head.mtl:7"
+  WrapMode wrapU = WrapMode::Repeat, wrapV = WrapMode::Repeat;
+};
+
+struct SurfaceColour {
+  // Whether the triangle has a colour at all (an OBJ face before any usemtl has none).
+  bool coloured = false;
+  // texture: an index into the stream's textures(), or -1.
+  int32_t texture = -1;
+  std::array<LinearRgb, 3> corner{};         // the colour (or the texture's factor) at each corner
+  std::array<std::array<float, 2>, 3> uv{};  // texture coordinates at each corner, with a texture
+  friend bool operator==(const SurfaceColour&, const SurfaceColour&) = default;
+};
+
+}  // namespace svodag
