@@ -16,7 +16,7 @@ add_executable(svodag-render svodag_render.cpp)
 target_link_libraries(svodag-render PRIVATE svodag_commands svodag::image svodag::render svodag::formats)
 
 # `ninja -C build svodag` builds every command svodag offers.
-add_dependencies(svodag svodag-vdb svodag-render)
+add_dependencies(svodag svodag-vdb svodag-render svodag_texture_reader)
 
 add_executable(svodag-serve svodag_serve.cpp)
 target_link_libraries(svodag-serve PRIVATE svodag_commands svodag::service svodag::pipeline CLI11::CLI11)

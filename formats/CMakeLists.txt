@@ -36,3 +36,10 @@ add_library(svodag::vdb ALIAS svodag_vdb)
 target_link_libraries(svodag_vdb
   PUBLIC svodag::formats
   PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json)
+
+# The texture reader, a module that `svodag build` dlopens from its own folder
+# only for a textured mesh (docs/colour.md): OpenImageIO stays out of svodag.
+add_library(svodag_texture_reader MODULE texture_reader.cpp)
+target_include_directories(svodag_texture_reader PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(svodag_texture_reader PRIVATE OpenImageIO::OpenImageIO)
+set_target_properties(svodag_texture_reader PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/apps)

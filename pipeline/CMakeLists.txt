@@ -12,11 +12,13 @@ add_library(svodag_pipeline
   partition.cpp
   progress.cpp
   reduce.cpp
+  texture.cpp
   tile.cpp
+  voxel_colour.cpp
   voxelize.cpp
   workdir.cpp
 )
 add_library(svodag::pipeline ALIAS svodag_pipeline)
 target_link_libraries(svodag_pipeline
   PUBLIC svodag::formats
-  PRIVATE svodag_exact Threads::Threads ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)
+  PRIVATE svodag_exact Threads::Threads ${CMAKE_DL_LIBS} ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)

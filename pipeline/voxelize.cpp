@@ -331,17 +331,21 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
 // four clipping planes adds at most one vertex; in double, a sliver's
 // rounded vertices may zigzag across a plane, and a clip emits at most two
 // vertices per edge: 3 * 2^4 is room for any input.
-struct Polygon {
-  Vec3 p[48];
+// The colour's pieces take two more planes (the cell's along the column): 48 * 2^2.
+template <int Capacity>
+struct PolygonOf {
+  Vec3 p[Capacity];
   int size = 0;
 };
+using Polygon = PolygonOf<48>;
 
 // The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice).
 // In double: each point it computes lies within a few ulps of the exact one,
 // so slab bounds enlarged by far more than that lose no point of the slab.
-Polygon clipToSlab(const Polygon& in, int axis, double lo, double hi) {
-  Polygon half, out;
-  auto clip = [axis](const Polygon& from, Polygon& to, double bound, double side) {
+template <int Out = 48, int In>
+PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double hi) {
+  PolygonOf<Out> half, out;
+  auto clip = [axis](const auto& from, auto& to, double bound, double side) {
     to.size = 0;
     for (int i = 0; i < from.size; ++i) {
       const Vec3 &p = from.p[i], &q = from.p[(i + 1) % from.size];
@@ -446,6 +450,60 @@ void Voxelizer::add(std::span<const Triangle> triangles) {
       for (int a = 0; a < 3; ++a) v[k][a] = (t.v[k][a] - transform_.origin[a]) / transform_.voxelSize;
     addInVoxelUnits(v);
   }
+}
+
+void Voxelizer::enableColour(const std::vector<Texture>& textures) {
+  if (fill_ == Fill::Solid) throw Error(ErrorKind::Usage, "colour is not computed with --fill solid; give --no-colour");
+  textures_ = &textures;
+}
+
+void Voxelizer::add(std::span<const Triangle> triangles, std::span<const SurfaceColour> colours) {
+  if (colours.size() != triangles.size()) throw Error(ErrorKind::Internal, "a colour for each triangle expected");
+  Vec3 v[3];
+  for (size_t i = 0; i < triangles.size(); ++i) {
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) v[k][a] = (triangles[i].v[k][a] - transform_.origin[a]) / transform_.voxelSize;
+    addInVoxelUnits(v);
+    if (textures_ && colours[i].coloured && !outsideGrid(v, gridSize_)) colourTriangle(v, colours[i]);
+  }
+}
+
+// The triangle clipped to each cell of the window it meets: slabs along x,
+// then y, then the cells along z, the order fixed so that a piece does not
+// depend on the window. Closed cells: a piece on a shared face counts in both.
+void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
+  const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
+  if (loop.empty()) return;
+  const TriangleColour surface(v, colour, *textures_);
+  PolygonOf<3> whole;
+  whole.size = 3;
+  for (int k = 0; k < 3; ++k) whole.p[k] = v[k];
+  double area;
+  std::array<double, 3> integral;
+  for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
+    const Polygon row = clipToSlab(whole, 0, double(x), double(x + 1));
+    if (row.size == 0) continue;
+    int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
+    cellsOfPolygon(row, 1, 0.0, yFirst, yLast);
+    for (int64_t y = yFirst; y <= yLast; ++y) {
+      const Polygon column = clipToSlab(row, 1, double(y), double(y + 1));
+      if (column.size == 0) continue;
+      int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
+      cellsOfPolygon(column, 2, 0.0, zFirst, zLast);
+      for (int64_t z = zFirst; z <= zLast; ++z) {
+        const PolygonOf<192> piece = clipToSlab<192>(column, 2, double(z), double(z + 1));
+        if (piece.size == 0) continue;
+        surface.integrate(piece.p, piece.size, area, integral);
+        colourSums_.add(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}), area, integral);
+      }
+    }
+  }
+}
+
+std::vector<ColourSum> Voxelizer::takeColourSumsTogether(std::vector<Voxelizer>& shares) {
+  std::vector<ColourSums*> parts;
+  for (Voxelizer& share : shares) parts.push_back(&share.colourSums_);
+  return ColourSums::takeSortedUnion(parts);
 }
 
 void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {

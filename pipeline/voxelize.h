@@ -22,6 +22,7 @@
 #include "formats/mesh/mesh.h"
 #include "formats/mesh/triangle_stream.h"
 #include "pipeline/brick_map.h"
+#include "pipeline/voxel_colour.h"
 
 namespace svodag {
 
@@ -77,6 +78,18 @@ class Voxelizer {
 
   // Triangles in world coordinates.
   void add(std::span<const Triangle> triangles);
+
+  // Colour (docs/colour.md): with it on, add() with colours also sums each
+  // coloured triangle's colour into the voxels of the window it has area
+  // in or touches. Surface fill only (Error Usage for solid). `textures`
+  // (indexed by SurfaceColour::texture) must outlive the voxelizer.
+  void enableColour(const std::vector<Texture>& textures);
+  // `colours` parallel to `triangles` (TriangleStream::colours()).
+  void add(std::span<const Triangle> triangles, std::span<const SurfaceColour> colours);
+  // The colour sums of the voxels set so far, one per voxel, by key; a voxel
+  // that no coloured triangle reaches has none. Taken out once.
+  std::vector<ColourSum> takeColourSums() { return colourSums_.takeSorted(); }
+  static std::vector<ColourSum> takeColourSumsTogether(std::vector<Voxelizer>& shares);
   // One triangle already in voxel units.
   void addInVoxelUnits(const Vec3 v[3]);
 
@@ -89,6 +102,7 @@ class Voxelizer {
 
  private:
   void conservative(const Vec3 v[3], bool exactOnly);
+  void colourTriangle(const Vec3 v[3], const SurfaceColour& colour);
   void thin(const Vec3 v[3]);
   // Whether heights in [cLo, cHi] along axis c fall in cells of the window.
   bool cellsAlongCMeetWindow(double cLo, double cHi, double normalC, int c) const;
@@ -110,6 +124,8 @@ class Voxelizer {
   std::vector<Crossing> crossings_;
   size_t crossingLimit_ = SIZE_MAX;
   VoxelizeStats stats_;
+  const std::vector<Texture>* textures_ = nullptr;  // colour is on when set
+  ColourSums colourSums_;
 };
 
 // Convenience for whole meshes in memory, on `threads` threads; the voxels

@@ -22,6 +22,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
@@ -31,7 +32,9 @@ add_executable(svodag_tests
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
-target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  SVODAG_TEXTURE_READER="$<TARGET_FILE:svodag_texture_reader>")
+add_dependencies(svodag_tests svodag_texture_reader)
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 

@@ -1,0 +1,58 @@
+// The texture reader module: a file in, RGB floats out, through OpenImageIO.
+#include "formats/texture_reader.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace {
+
+int fail(char* error, size_t errorSize, const std::string& message) {
+  std::snprintf(error, errorSize, "%s", message.c_str());
+  return 1;
+}
+
+}  // namespace
+
+extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* image, char* error,
+                                      size_t errorSize) try {
+  *image = {};
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) return fail(error, errorSize, OIIO::geterror());
+  const OIIO::ImageSpec& spec = in->spec();
+  const int channels = spec.nchannels;
+  // A picture a mesh can use: at most 65536 texels a side and 2^30 in all.
+  if (spec.width <= 0 || spec.height <= 0 || spec.width > 65536 || spec.height > 65536 ||
+      int64_t(spec.width) * spec.height > (int64_t{1} << 30) || channels <= 0)
+    return fail(error, errorSize,
+                "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
+                    " texels and " + std::to_string(channels) +
+                    " channels is not a texture this reader takes");
+  const size_t texels = size_t(spec.width) * size_t(spec.height);
+  std::vector<float> all(texels * size_t(channels));
+  if (!in->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, all.data()))
+    return fail(error, errorSize, in->geterror());
+  float* rgb = static_cast<float*>(std::malloc(texels * 3 * sizeof(float)));
+  if (!rgb) return fail(error, errorSize, "out of memory for the texels");
+  // Grey (and grey with alpha) is the same value in R, G and B; alpha is not used.
+  for (size_t t = 0; t < texels; ++t)
+    for (size_t k = 0; k < 3; ++k)
+      rgb[t * 3 + k] = std::clamp(all[t * size_t(channels) + (channels >= 3 ? k : 0)], 0.0f, 1.0f);
+  image->width = spec.width;
+  image->height = spec.height;
+  image->encodedSrgb = spec.format.is_floating_point() ? 0 : 1;
+  image->rgb = rgb;
+  return 0;
+} catch (const std::exception& e) {
+  return fail(error, errorSize, e.what());
+}
+
+extern "C" void svodag_free_texture_v1(SvodagTextureImage* image) {
+  std::free(image->rgb);
+  image->rgb = nullptr;
+}

@@ -1,0 +1,49 @@
+#pragma once
+// Textures for the voxel colours (docs/colour.md): texels in linear light
+// with a pyramid of 2x2 box-filtered levels, looked up bilinearly on any
+// level so that a sample stands for the texels of the footprint it covers.
+// Read through the texture reader module (formats/texture_reader.h),
+// dlopen'ed on first use: a build without a texture never loads it.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "formats/mesh/surface_colour.h"
+
+namespace svodag {
+
+class Texture {
+ public:
+  // Texels rows top first, linear light, 3 floats each.
+  Texture(int width, int height, std::vector<float> rgb, WrapMode wrapU, WrapMode wrapV);
+
+  int width() const { return levels_[0].width; }
+  int height() const { return levels_[0].height; }
+  int levelCount() const { return int(levels_.size()); }
+
+  // The colour at (u, v) (v up: v = 1 is the image's top row) on `level`
+  // (0 = the texels; fractional levels blend the two nearest).
+  LinearRgb sample(double u, double v, double level) const;
+  // Bytes held, all levels.
+  uint64_t bytes() const;
+
+ private:
+  struct Level {
+    int width, height;
+    std::vector<float> rgb;
+  };
+  LinearRgb bilinear(const Level& level, double u, double v) const;
+  std::vector<Level> levels_;
+  WrapMode wrapU_, wrapV_;
+};
+
+// The module's path: libsvodag_texture_reader.so in the folder of the running executable.
+std::string defaultTextureReaderPath();
+
+// Reads every texture (Error Input naming the texture's place - the .mtl
+// line - and the file when one cannot be read; Error Usage when the module
+// cannot be loaded from `readerPath`).
+std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
+                                  const std::string& readerPath = defaultTextureReaderPath());
+
+}  // namespace svodag

@@ -1,0 +1,299 @@
+// The voxel colours against a brute-force oracle (docs/colour.md): each
+// triangle clipped to each voxel's closed cube by a clipper of its own, the
+// colour integrated densely on the texels, and the sums' independence of
+// triangle order, windows (tiles) and threads.
+#include <gtest/gtest.h>
+
+#include <OpenImageIO/imageio.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+
+#include "core/error.h"
+#include "pipeline/voxel_colour.h"
+#include "pipeline/voxelize.h"
+
+namespace svodag {
+
+namespace {
+
+struct ColouredMesh {
+  std::vector<Triangle> triangles;  // in voxel units (the transform is the identity)
+  std::vector<SurfaceColour> colours;
+};
+
+const WorldTransform kIdentity{{0, 0, 0}, 1.0};
+
+// Random triangles in a grid of `size` voxels, of about `span` voxels each.
+ColouredMesh randomMesh(uint32_t seed, int count, double size, double span, bool textured) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> where(0.5, size - 0.5), offset(-span, span), unit(0, 1);
+  ColouredMesh mesh;
+  for (int t = 0; t < count; ++t) {
+    Triangle tri;
+    const Vec3 centre{where(rng), where(rng), where(rng)};
+    for (auto& p : tri.v)
+      for (int a = 0; a < 3; ++a) p[a] = std::clamp(centre[a] + offset(rng), 0.0, size);
+    SurfaceColour c;
+    c.coloured = true;
+    for (auto& corner : c.corner)
+      for (float& x : corner) x = float(textured ? 0.5 + 0.5 * unit(rng) : unit(rng));
+    if (textured) {
+      c.texture = 0;
+      for (auto& uv : c.uv) uv = {float(unit(rng) * 1.5 - 0.25), float(unit(rng) * 1.5 - 0.25)};
+    }
+    mesh.triangles.push_back(tri);
+    mesh.colours.push_back(c);
+  }
+  return mesh;
+}
+
+// A smooth texture (no period shorter than 8 texels) of 64 x 32 texels.
+Texture smoothTexture() {
+  const int w = 64, h = 32;
+  std::vector<float> rgb(size_t(w) * h * 3);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int k = 0; k < 3; ++k)
+        rgb[(size_t(y) * w + size_t(x)) * 3 + size_t(k)] =
+            float(0.5 + 0.25 * std::sin(2 * M_PI * (x + 3 * k) / 16.0) +
+                  0.2 * std::cos(2 * M_PI * (y + 5 * k) / 8.0));
+  return Texture(w, h, std::move(rgb), WrapMode::Repeat, WrapMode::Repeat);
+}
+
+// --- the oracle -------------------------------------------------------------
+
+std::vector<Vec3> clipToCube(std::vector<Vec3> poly, const std::array<int64_t, 3>& cell) {
+  for (int a = 0; a < 3; ++a)
+    for (int side = 0; side < 2; ++side) {
+      const double bound = double(cell[size_t(a)] + side), sign = side ? -1 : 1;
+      std::vector<Vec3> out;
+      for (size_t i = 0; i < poly.size(); ++i) {
+        const Vec3 &p = poly[i], &q = poly[(i + 1) % poly.size()];
+        const double dp = sign * (p[a] - bound), dq = sign * (q[a] - bound);
+        if (dp >= 0) out.push_back(p);
+        if ((dp < 0) != (dq < 0)) {
+          const double t = dp / (dp - dq);
+          out.push_back(add(p, scale(sub(q, p), t)));
+        }
+      }
+      poly = out;
+    }
+  return poly;
+}
+
+double triangleArea(const Vec3& a, const Vec3& b, const Vec3& c) {
+  return 0.5 * length(cross(sub(b, a), sub(c, a)));
+}
+
+// The colour at x of triangle t: barycentrics from areas, the texture on its texels.
+std::array<double, 3> oracleColourAt(const Triangle& t, const SurfaceColour& c, const Vec3& x,
+                                     const Texture* texture) {
+  const double whole = triangleArea(t.v[0], t.v[1], t.v[2]);
+  const double b[3] = {triangleArea(x, t.v[1], t.v[2]) / whole,
+                       triangleArea(t.v[0], x, t.v[2]) / whole,
+                       triangleArea(t.v[0], t.v[1], x) / whole};
+  std::array<double, 3> out{};
+  for (int k = 0; k < 3; ++k)
+    out[size_t(k)] = b[0] * c.corner[0][size_t(k)] + b[1] * c.corner[1][size_t(k)] +
+                     b[2] * c.corner[2][size_t(k)];
+  if (!texture) return out;
+  const double u = b[0] * c.uv[0][0] + b[1] * c.uv[1][0] + b[2] * c.uv[2][0];
+  const double v = b[0] * c.uv[0][1] + b[1] * c.uv[1][1] + b[2] * c.uv[2][1];
+  const LinearRgb s = texture->sample(u, v, 0);
+  for (int k = 0; k < 3; ++k) out[size_t(k)] *= s[size_t(k)];
+  return out;
+}
+
+struct OracleVoxel {
+  double area = 0;
+  std::array<double, 3> integral{};
+};
+
+// Every triangle against every cell of the grid, each piece cut into m^2
+// triangles with the colour taken at their centroids.
+std::map<uint64_t, OracleVoxel> oracle(const ColouredMesh& mesh, int64_t size,
+                                       const Texture* texture, int m) {
+  std::map<uint64_t, OracleVoxel> voxels;
+  for (size_t i = 0; i < mesh.triangles.size(); ++i) {
+    const Triangle& t = mesh.triangles[i];
+    for (int64_t x = 0; x < size; ++x)
+      for (int64_t y = 0; y < size; ++y)
+        for (int64_t z = 0; z < size; ++z) {
+          const std::vector<Vec3> piece = clipToCube({t.v[0], t.v[1], t.v[2]}, {x, y, z});
+          if (piece.size() < 3) continue;
+          OracleVoxel& out = voxels[mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})];
+          for (size_t f = 1; f + 1 < piece.size(); ++f) {
+            const Vec3 &p0 = piece[0], a = scale(sub(piece[f], p0), 1.0 / m),
+                       b = scale(sub(piece[f + 1], p0), 1.0 / m);
+            const double small = triangleArea(p0, add(p0, a), add(p0, b));
+            for (int s = 0; s < m; ++s)
+              for (int r = 0; s + r < m; ++r)
+                for (int up = 0; up < (s + r + 1 < m ? 2 : 1); ++up) {
+                  const double cs = s + (up ? 2.0 / 3 : 1.0 / 3), cr = r + (up ? 2.0 / 3 : 1.0 / 3);
+                  const std::array<double, 3> c = oracleColourAt(
+                      t, mesh.colours[i], add(p0, add(scale(a, cs), scale(b, cr))), texture);
+                  out.area += small;
+                  for (int k = 0; k < 3; ++k) out.integral[size_t(k)] += small * c[size_t(k)];
+                }
+          }
+        }
+  }
+  return voxels;
+}
+
+// The voxelizer's sums, on `threads` shares, each share's triangles in
+// `order`, the grid cut into windows of `tile` voxels per axis.
+std::vector<ColourSum> voxelizerSums(const ColouredMesh& mesh, int depth,
+                                     const std::vector<Texture>& textures, int threads = 1,
+                                     int64_t tile = 0, uint32_t shuffle = 0) {
+  std::vector<size_t> order(mesh.triangles.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  if (shuffle) std::shuffle(order.begin(), order.end(), std::mt19937(shuffle));
+  const int64_t size = int64_t{1} << depth;
+  if (tile == 0) tile = size;
+  std::vector<ColourSum> all;
+  for (int64_t x = 0; x < size; x += tile)
+    for (int64_t y = 0; y < size; y += tile)
+      for (int64_t z = 0; z < size; z += tile) {
+        std::vector<Voxelizer> shares;
+        for (int s = 0; s < threads; ++s) {
+          shares.emplace_back(kIdentity, depth, VoxelMode::Conservative);
+          shares.back().enableColour(textures);
+          shares.back().setWindow({x, y, z}, {x + tile - 1, y + tile - 1, z + tile - 1});
+        }
+        for (size_t i = 0; i < order.size(); ++i) {
+          const size_t t = order[i];
+          shares[i % size_t(threads)].add(std::span(&mesh.triangles[t], 1),
+                                          std::span(&mesh.colours[t], 1));
+        }
+        const std::vector<ColourSum> part = Voxelizer::takeColourSumsTogether(shares);
+        all.insert(all.end(), part.begin(), part.end());
+      }
+  std::sort(all.begin(), all.end(),
+            [](const ColourSum& a, const ColourSum& b) { return a.key < b.key; });
+  return all;
+}
+
+// The largest per-channel difference (in linear light) over voxels whose
+// surface inside is at least `minArea` voxel^2.
+double largestError(const std::vector<ColourSum>& sums,
+                    const std::map<uint64_t, OracleVoxel>& expected, double minArea) {
+  std::map<uint64_t, ColourSum> byKey;
+  for (const ColourSum& s : sums) byKey[s.key] = s;
+  double worst = 0;
+  int compared = 0;
+  for (const auto& [key, voxel] : expected) {
+    if (voxel.area < minArea) continue;
+    const auto found = byKey.find(key);
+    EXPECT_NE(found, byKey.end()) << "voxel " << key << " has surface but no colour";
+    if (found == byKey.end()) continue;
+    const std::array<uint16_t, 3> mean = meanColour(found->second);
+    for (int k = 0; k < 3; ++k)
+      worst = std::max(
+          worst, std::abs(mean[size_t(k)] / 65535.0 - voxel.integral[size_t(k)] / voxel.area));
+    ++compared;
+  }
+  EXPECT_GT(compared, 20);
+  return worst;
+}
+
+}  // namespace
+
+TEST(VoxelColour, VertexColoursMatchTheOracle) {
+  // Bound: the colour is linear over each piece, so only the 16-bit means and
+  // the weights' units (2^-20 voxel^2, one more per piece) separate the two:
+  // 1e-4 of full scale on voxels with 1e-3 voxel^2 of surface or more.
+  const ColouredMesh mesh = randomMesh(7, 40, 8, 2.5, false);
+  const double error = largestError(voxelizerSums(mesh, 3, {}), oracle(mesh, 8, nullptr, 4), 1e-3);
+  EXPECT_LT(error, 1e-4);
+}
+
+TEST(VoxelColour, TexturedColoursMatchTheOracle) {
+  // Bound: the texture is read on the level whose texels are as far apart as
+  // the samples (at most 16 per edge of a piece's triangle), against the
+  // oracle's texels at 48 samples per edge: 0.02 of full scale (5 in 8-bit
+  // linear units) on this smooth 64 x 32 texture, triangles of a few voxels
+  // spanning up to 96 texels.
+  const std::vector<Texture> textures{smoothTexture()};
+  const ColouredMesh mesh = randomMesh(11, 30, 8, 2.5, true);
+  const double error =
+      largestError(voxelizerSums(mesh, 3, textures), oracle(mesh, 8, &textures[0], 48), 1e-3);
+  EXPECT_LT(error, 0.02);
+}
+
+TEST(VoxelColour, SumsDoNotDependOnOrderTilesOrThreads) {
+  const std::vector<Texture> textures{smoothTexture()};
+  for (const bool textured : {false, true}) {
+    const ColouredMesh mesh = randomMesh(textured ? 3 : 5, 300, 16, 3, textured);
+    const std::vector<ColourSum> reference = voxelizerSums(mesh, 4, textures);
+    ASSERT_GT(reference.size(), 100u);
+    EXPECT_EQ(voxelizerSums(mesh, 4, textures, 3, 0, 99), reference);
+    EXPECT_EQ(voxelizerSums(mesh, 4, textures, 1, 4, 5), reference);
+    EXPECT_EQ(voxelizerSums(mesh, 4, textures, 2, 8, 17), reference);
+  }
+}
+
+TEST(VoxelColour, EveryVoxelOfTheShapeHasAColour) {
+  const ColouredMesh mesh = randomMesh(13, 200, 16, 3, false);
+  Voxelizer v(kIdentity, 4, VoxelMode::Conservative);
+  const std::vector<Texture> none;
+  v.enableColour(none);
+  v.add(mesh.triangles, mesh.colours);
+  const std::vector<ColourSum> sums = v.takeColourSums();
+  const std::vector<uint64_t> keys = voxelKeys(v.finish());
+  std::vector<uint64_t> coloured;
+  for (const ColourSum& s : sums) coloured.push_back(s.key);
+  // The sums may reach a few more cells (a piece found by rounding where the exact test says no).
+  EXPECT_TRUE(std::includes(coloured.begin(), coloured.end(), keys.begin(), keys.end()));
+}
+
+TEST(VoxelColour, SolidFillRefusesColour) {
+  Voxelizer v(kIdentity, 4, VoxelMode::Conservative, Fill::Solid);
+  const std::vector<Texture> none;
+  EXPECT_THROW(v.enableColour(none), Error);
+}
+
+TEST(TextureReader, ReadsAPngThroughTheModuleAndNamesTheMtlLineOnAFault) {
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / ("svodag-tex-" + std::to_string(::getpid())))
+          .string();
+  std::filesystem::create_directories(dir);
+  const std::string png = dir + "/t.png";
+  const uint8_t texels[2 * 2 * 3] = {255, 0, 0, 0, 255, 0, 0, 0, 255, 128, 128, 128};
+  auto out = OIIO::ImageOutput::create(png);
+  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::UINT8)) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close());
+  const std::vector<Texture> read =
+      readTextures({TextureRef{png, "m.mtl:3"}}, SVODAG_TEXTURE_READER);
+  ASSERT_EQ(read.size(), 1u);
+  EXPECT_EQ(read[0].width(), 2);
+  EXPECT_EQ(read[0].levelCount(), 2);
+  // The top-left texel (u 0, v 1 is the top row), decoded from sRGB; the bottom right.
+  EXPECT_EQ(read[0].sample(0.25, 0.75, 0), (LinearRgb{1, 0, 0}));
+  EXPECT_EQ(read[0].sample(0.75, 0.25, 0),
+            (LinearRgb{srgb8ToLinear(128), srgb8ToLinear(128), srgb8ToLinear(128)}));
+  std::ofstream(dir + "/bad.png") << "not an image";
+  try {
+    readTextures({TextureRef{dir + "/bad.png", "m.mtl:7"}}, SVODAG_TEXTURE_READER);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_EQ(std::string(e.what()).rfind("m.mtl:7: texture " + dir + "/bad.png: ", 0), 0u)
+        << e.what();
+  }
+  try {
+    readTextures({TextureRef{png, "m.mtl:3"}}, dir + "/no-such-module.so");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find("cannot load the texture reader"), std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace svodag
