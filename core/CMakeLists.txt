@@ -1,6 +1,7 @@
 add_library(svodag_core
   crash_point.cpp
   dag.cpp
+  octree_index.cpp
   svo.cpp
   voxel_set.cpp
 )

@@ -9,6 +9,7 @@ add_library(svodag_pipeline
   brick_map.cpp
   build.cpp
   merge.cpp
+  octree_colours.cpp
   partition.cpp
   progress.cpp
   reduce.cpp
