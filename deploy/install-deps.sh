@@ -10,6 +10,7 @@ packages=(
   libopenvdb-dev libopenvdb-tools libboost-iostreams-dev libtbb-dev
   libcgal-dev libgmp-dev libmpfr-dev
   libdraco-dev draco
+  libtinygltf-dev libstb-dev        # glTF 2.0 meshes and their images (formats/mesh/gltf.cpp)
   libopenimageio-dev openimageio-tools libopencv-core-dev
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
   libmicrohttpd-dev libsqlite3-dev curl  # svodag-serve, and its tests' HTTP client

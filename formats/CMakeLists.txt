@@ -5,6 +5,7 @@ add_library(svodag_formats
   file_io.cpp
   file_mapping.cpp
   mesh/draco.cpp
+  mesh/gltf.cpp
   mesh/indexed_mesh.cpp
   mesh/mapped_file.cpp
   mesh/mesh.cpp
@@ -23,7 +24,9 @@ add_library(svodag_formats
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats
   PUBLIC svodag::core
-  PRIVATE ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco)
+  PRIVATE ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco ${STB_LIBRARY})
+# tinygltf is compiled into mesh/gltf.cpp; stb_image decodes its images.
+set_source_files_properties(mesh/gltf.cpp PROPERTIES INCLUDE_DIRECTORIES /usr/include/stb)
 
 # OpenVDB interop and the seed's comparison (which measures an OpenVDB grid):
 # a target of its own, so that only the commands that use OpenVDB load it and

@@ -136,9 +136,13 @@ ReaderModule loadReader(const std::string& path) {
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath) {
   std::vector<Texture> textures;
-  if (refs.empty()) return textures;
-  const ReaderModule reader = loadReader(readerPath);
+  const bool needsReader = std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
+  const ReaderModule reader = needsReader ? loadReader(readerPath) : ReaderModule{};
   for (const TextureRef& ref : refs) {
+    if (ref.decoded) {
+      textures.emplace_back(ref.width, ref.height, *ref.decoded, ref.wrapU, ref.wrapV);
+      continue;
+    }
     SvodagTextureImage image{};
     char error[512] = {};
     if (reader.read(ref.path.c_str(), &image, error, sizeof error) != 0)

@@ -18,6 +18,21 @@ TriangleMesh readMesh(const std::string& path, std::vector<std::string>* warning
     case MeshFormat::Stl: return readStl(path, warnings);
     case MeshFormat::Off: return readOff(path, warnings);
     case MeshFormat::Draco: return readDraco(path);
+    case MeshFormat::Gltf: {
+      // Three vertices of its own per triangle, as STL's.
+      auto stream = openTriangleStream(path);
+      TriangleMesh mesh;
+      std::vector<Triangle> batch;
+      while (stream->next(batch, 4096) > 0)
+        for (const Triangle& t : batch) {
+          const auto first = uint32_t(mesh.vertices.size());
+          for (const Point3& p : t.v) mesh.vertices.push_back(p);
+          mesh.triangles.push_back({first, first + 1, first + 2});
+        }
+      if (warnings)
+        for (std::string& w : stream->warnings()) warnings->push_back(std::move(w));
+      return mesh;
+    }
   }
   throw Error(ErrorKind::Internal, path + ": no reader for this mesh format");
 }

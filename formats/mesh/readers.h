@@ -12,7 +12,7 @@
 
 namespace svodag {
 
-enum class MeshFormat { Ply, Obj, Stl, Off, Draco };
+enum class MeshFormat { Ply, Obj, Stl, Off, Draco, Gltf };
 
 // By extension, case-insensitively; throws Error(Usage) naming the supported list.
 MeshFormat meshFormatOf(const std::string& path);
@@ -26,6 +26,7 @@ std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const Re
 std::unique_ptr<TriangleStream> openStlStream(const MeshSource& source, const ReadOptions& options);
 std::unique_ptr<TriangleStream> openOffStream(const MeshSource& source, const ReadOptions& options);
 std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source, const ReadOptions& options);
+std::unique_ptr<TriangleStream> openGltfStream(const MeshSource& source, const ReadOptions& options);
 
 // readPly and readOff are public (mesh.h); these complete readMesh().
 TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings);

@@ -5,7 +5,9 @@
 // sRGB (PLY, MTL, glTF's COLOR_0 aside): the readers decode them once, here.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <vector>
 
 namespace svodag {
 
@@ -28,6 +30,10 @@ struct TextureRef {
   std::string path;   // as resolved against the file that names it
   std::string place;  // where it is named, for messages: "head.mtl:7"
   WrapMode wrapU = WrapMode::Repeat, wrapV = WrapMode::Repeat;
+  // Texels the mesh's reader decoded itself (glTF's images, by tinygltf):
+  // linear RGB floats, rows top first, width * height * 3; null: read `path`.
+  std::shared_ptr<const std::vector<float>> decoded;
+  int width = 0, height = 0;
 };
 
 struct SurfaceColour {

@@ -25,8 +25,9 @@ MeshFormat meshFormatOf(const std::string& path) {
   if (ext == "stl") return MeshFormat::Stl;
   if (ext == "off") return MeshFormat::Off;
   if (ext == "drc") return MeshFormat::Draco;
+  if (ext == "gltf" || ext == "glb") return MeshFormat::Gltf;
   const std::string format = ext.empty() ? ", no file extension" : " '." + ext + "'";
-  throw Error(ErrorKind::Usage, path + ": unknown mesh format" + format + " (supported: .ply, .obj, .stl, .off, .drc)");
+  throw Error(ErrorKind::Usage, path + ": unknown mesh format" + format + " (supported: .ply, .obj, .stl, .off, .drc, .gltf, .glb)");
 }
 
 std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options) {
@@ -49,6 +50,12 @@ std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source, const R
       throw Error(ErrorKind::Usage, source.path + ": this build reads no Draco files");
 #else
       return openDracoStream(source, options);
+#endif
+    case MeshFormat::Gltf:
+#ifdef SVODAG_NO_DRACO
+      throw Error(ErrorKind::Usage, source.path + ": this build reads no glTF files");
+#else
+      return openGltfStream(source, options);
 #endif
   }
   throw Error(ErrorKind::Internal, source.path + ": no reader for this mesh format");

@@ -1,0 +1,420 @@
+// glTF 2.0 (.gltf with its buffers and images, .glb) through tinygltf
+// (Debian's libtinygltf, docs/colour.md says why): the triangles of every
+// mesh instance of the default scene, moved by their nodes' transforms, and
+// their colours: baseColorFactor times COLOR_0 times baseColorTexture at
+// TEXCOORD_n. The whole model is held in memory while it is read.
+// Debian's header-only route (its README.Debian): the implementation in
+// this file, stb_image from libstb for the images, nlohmann-json for the JSON.
+#define TINYGLTF_IMPLEMENTATION
+#define TINYGLTF_NO_STB_IMAGE_WRITE
+#include <tiny_gltf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+
+#include "core/error.h"
+#include "formats/mesh/readers.h"
+
+namespace svodag {
+
+namespace {
+
+using Matrix = std::array<double, 16>;  // column-major, as glTF writes it
+
+Matrix multiply(const Matrix& a, const Matrix& b) {
+  Matrix m{};
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 4; ++r)
+      for (int k = 0; k < 4; ++k)
+        m[size_t(c * 4 + r)] += a[size_t(k * 4 + r)] * b[size_t(c * 4 + k)];
+  return m;
+}
+
+Matrix localMatrix(const tinygltf::Node& node) {
+  Matrix m{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+  if (node.matrix.size() == 16) {
+    for (size_t i = 0; i < 16; ++i) m[i] = node.matrix[i];
+    return m;
+  }
+  // T * R * S
+  const std::vector<double>& t = node.translation;
+  const std::vector<double>& q = node.rotation;  // x, y, z, w
+  const std::vector<double>& s = node.scale;
+  const double x = q.size() == 4 ? q[0] : 0, y = q.size() == 4 ? q[1] : 0,
+               z = q.size() == 4 ? q[2] : 0, w = q.size() == 4 ? q[3] : 1;
+  const double r[9] = {1 - 2 * (y * y + z * z), 2 * (x * y + z * w),     2 * (x * z - y * w),
+                       2 * (x * y - z * w),     1 - 2 * (x * x + z * z), 2 * (y * z + x * w),
+                       2 * (x * z + y * w),     2 * (y * z - x * w),     1 - 2 * (x * x + y * y)};
+  for (int c = 0; c < 3; ++c)
+    for (int row = 0; row < 3; ++row)
+      m[size_t(c * 4 + row)] = r[c * 3 + row] * (s.size() == 3 ? s[size_t(c)] : 1);
+  if (t.size() == 3)
+    for (int row = 0; row < 3; ++row) m[size_t(12 + row)] = t[size_t(row)];
+  return m;
+}
+
+Point3 transform(const Matrix& m, const Point3& p) {
+  Point3 out;
+  for (int r = 0; r < 3; ++r)
+    out[size_t(r)] =
+        m[size_t(r)] * p[0] + m[size_t(4 + r)] * p[1] + m[size_t(8 + r)] * p[2] + m[size_t(12 + r)];
+  return out;
+}
+
+WrapMode wrapOf(int mode) {
+  return mode == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE     ? WrapMode::Clamp
+         : mode == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT ? WrapMode::Mirror
+                                                         : WrapMode::Repeat;
+}
+
+// An accessor's elements, checked against its buffer.
+class AccessorView {
+ public:
+  AccessorView() = default;
+  AccessorView(const tinygltf::Model& model, int index, const std::string& where) {
+    if (index < 0 || size_t(index) >= model.accessors.size())
+      throwInputError(where + ": no accessor " + std::to_string(index));
+    const tinygltf::Accessor& a = model.accessors[size_t(index)];
+    const std::string at = where + ": accessor " + std::to_string(index);
+    if (a.sparse.isSparse) throwInputError(at + ": sparse accessors are not supported");
+    if (a.bufferView < 0 || size_t(a.bufferView) >= model.bufferViews.size())
+      throwInputError(at + ": no buffer view");
+    const tinygltf::BufferView& view = model.bufferViews[size_t(a.bufferView)];
+    if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
+      throwInputError(at + ": no buffer");
+    const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
+    components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
+    const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(a.componentType));
+    if (components_ <= 0 || componentBytes <= 0)
+      throwInputError(at + ": unknown type or component type");
+    type_ = a.componentType;
+    normalized_ = a.normalized;
+    count_ = a.count;
+    const size_t element = size_t(components_) * size_t(componentBytes);
+    stride_ = view.byteStride ? view.byteStride : element;
+    const uint64_t start = uint64_t(view.byteOffset) + a.byteOffset;
+    const uint64_t need = count_ == 0 ? 0 : uint64_t(stride_) * (count_ - 1) + element;
+    if (a.byteOffset + need > view.byteLength || start + need > buffer.size() || stride_ < element)
+      throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
+                      std::to_string(a.bufferView) + " of " + std::to_string(view.byteLength) +
+                      " bytes");
+    data_ = buffer.data() + start;
+  }
+
+  size_t count() const { return count_; }
+  int components() const { return components_; }
+  double get(size_t i, int c) const {
+    const unsigned char* p = data_ + i * stride_;
+    auto load = [&](auto v) {
+      std::memcpy(&v, p + sizeof v * size_t(c), sizeof v);
+      return v;
+    };
+    switch (type_) {
+      case TINYGLTF_COMPONENT_TYPE_FLOAT:
+        return load(float{});
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+        return normalized_ ? load(uint8_t{}) / 255.0 : load(uint8_t{});
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+        return normalized_ ? load(uint16_t{}) / 65535.0 : load(uint16_t{});
+      case TINYGLTF_COMPONENT_TYPE_BYTE:
+        return normalized_ ? std::max(load(int8_t{}) / 127.0, -1.0) : load(int8_t{});
+      case TINYGLTF_COMPONENT_TYPE_SHORT:
+        return normalized_ ? std::max(load(int16_t{}) / 32767.0, -1.0) : load(int16_t{});
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+        return load(uint32_t{});
+      default:
+        return load(double{});
+    }
+  }
+
+ private:
+  const unsigned char* data_ = nullptr;
+  size_t stride_ = 0, count_ = 0;
+  int components_ = 0, type_ = 0;
+  bool normalized_ = false;
+};
+
+// One primitive of one node: its triangles in order.
+struct Draw {
+  std::string where;  // "model.glb: mesh 0 primitive 1"
+  Matrix matrix;
+  int mode = TINYGLTF_MODE_TRIANGLES;
+  AccessorView positions, indices, colours, texCoords;
+  bool indexed = false, hasColours = false, coloured = false;
+  LinearRgb factor{1, 1, 1};
+  int32_t texture = -1;
+  uint64_t triangleCount() const {
+    const uint64_t n = indexed ? indices.count() : positions.count();
+    return mode == TINYGLTF_MODE_TRIANGLES ? n / 3 : n >= 3 ? n - 2 : 0;
+  }
+};
+
+class GltfTriangleStream final : public TriangleStream {
+ public:
+  GltfTriangleStream(const MeshSource& source, const ReadOptions& options)
+      : TriangleStream(source.path), colour_(options.colour), skipBad_(options.skipBad) {
+    load(source);
+  }
+
+  size_t next(std::vector<Triangle>& out, size_t max) override {
+    out.clear();
+    colours_.clear();
+    while (out.size() < max && draw_ < draws_.size()) {
+      const Draw& d = draws_[draw_];
+      if (triangle_ >= d.triangleCount()) {
+        ++draw_, triangle_ = 0;
+        continue;
+      }
+      emit(d, triangle_++, out);
+    }
+    return out.size();
+  }
+
+  uint64_t skippedTriangles() const override { return skipped_; }
+  std::vector<std::string> warnings() const override { return warnings_; }
+  const std::vector<SurfaceColour>* colours() const override {
+    return anyColour_ ? &colours_ : nullptr;
+  }
+  std::vector<TextureRef> textures() const override { return textures_; }
+
+ private:
+  void load(const MeshSource& source) {
+    tinygltf::TinyGLTF loader;
+    std::string err, warn;
+    const bool binary =
+        source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
+                                    source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
+    // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
+    loader.SetFsCallbacks(
+        {&tinygltf::FileExists, &keepPath, &tinygltf::ReadWholeFile, &refuseWrite, nullptr});
+    // --no-colour decodes no image.
+    loader.SetImageLoader(colour_ ? &tinygltf::LoadImageData : &skipImage, nullptr);
+    bool ok;
+    if (source.bytes) {
+      const auto* data = reinterpret_cast<const unsigned char*>(source.bytes->data());
+      ok = binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn, data,
+                                                unsigned(source.bytes->size()))
+                  : loader.LoadASCIIFromString(&model_, &err, &warn, source.bytes->data(),
+                                               unsigned(source.bytes->size()), "");
+    } else {
+      ok = binary ? loader.LoadBinaryFromFile(&model_, &err, &warn, source.path)
+                  : loader.LoadASCIIFromFile(&model_, &err, &warn, source.path);
+    }
+    if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
+    if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
+    const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
+    if (model_.scenes.empty()) {
+      for (size_t n = 0; n < model_.nodes.size(); ++n)
+        visit(int(n), identity(), 0);  // no scene: every node
+    } else {
+      if (size_t(scene) >= model_.scenes.size())
+        throwInputError(path() + ": scene " + std::to_string(scene) + " does not exist");
+      for (int n : model_.scenes[size_t(scene)].nodes) visit(n, identity(), 0);
+    }
+  }
+
+  static bool skipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int,
+                        const unsigned char*, int, void*) {
+    return true;
+  }
+  static std::string keepPath(const std::string& path, void*) { return path; }
+  static bool refuseWrite(std::string* err, const std::string&, const std::vector<unsigned char>&,
+                          void*) {
+    *err = "a reader writes no file";
+    return false;
+  }
+  static Matrix identity() { return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}; }
+  static std::string trim(std::string s) {
+    while (!s.empty() && (s.back() == '\n' || s.back() == ' ')) s.pop_back();
+    return s;
+  }
+
+  void visit(int index, const Matrix& parent, int depth) {
+    if (index < 0 || size_t(index) >= model_.nodes.size())
+      throwInputError(path() + ": node " + std::to_string(index) + " does not exist");
+    if (depth > 64)
+      throwInputError(path() + ": node " + std::to_string(index) +
+                      ": nodes nested more than 64 deep (a cycle?)");
+    const tinygltf::Node& node = model_.nodes[size_t(index)];
+    const Matrix m = multiply(parent, localMatrix(node));
+    if (node.mesh >= 0) {
+      if (size_t(node.mesh) >= model_.meshes.size())
+        throwInputError(path() + ": node " + std::to_string(index) + ": no mesh " +
+                        std::to_string(node.mesh));
+      const tinygltf::Mesh& mesh = model_.meshes[size_t(node.mesh)];
+      for (size_t p = 0; p < mesh.primitives.size(); ++p)
+        addDraw(mesh.primitives[p], m, node.mesh, int(p));
+    }
+    for (int child : node.children) visit(child, m, depth + 1);
+  }
+
+  void addDraw(const tinygltf::Primitive& primitive, const Matrix& m, int mesh, int index) {
+    Draw d;
+    d.where = path() + ": mesh " + std::to_string(mesh) + " primitive " + std::to_string(index);
+    d.matrix = m;
+    d.mode = primitive.mode < 0 ? TINYGLTF_MODE_TRIANGLES : primitive.mode;
+    if (primitive.extensions.count("KHR_draco_mesh_compression"))
+      throwInputError(d.where + ": KHR_draco_mesh_compression is not supported yet");
+    if (d.mode != TINYGLTF_MODE_TRIANGLES && d.mode != TINYGLTF_MODE_TRIANGLE_STRIP &&
+        d.mode != TINYGLTF_MODE_TRIANGLE_FAN) {
+      warnings_.push_back(d.where + ": points or lines (mode " + std::to_string(d.mode) +
+                          ") have no surface; skipped");
+      return;
+    }
+    const auto attribute = [&](const char* name) {
+      const auto found = primitive.attributes.find(name);
+      return found == primitive.attributes.end() ? -1 : found->second;
+    };
+    if (attribute("POSITION") < 0) throwInputError(d.where + ": no POSITION attribute");
+    d.positions = AccessorView(model_, attribute("POSITION"), d.where + " POSITION");
+    if (d.positions.components() != 3) throwInputError(d.where + ": POSITION is not a VEC3");
+    if (primitive.indices >= 0) {
+      d.indices = AccessorView(model_, primitive.indices, d.where + " indices");
+      d.indexed = true;
+    }
+    if (colour_) addColour(primitive, attribute, d);
+    draws_.push_back(std::move(d));
+  }
+
+  template <typename Attribute>
+  void addColour(const tinygltf::Primitive& primitive, const Attribute& attribute, Draw& d) {
+    if (const int c = attribute("COLOR_0"); c >= 0) {
+      d.colours = AccessorView(model_, c, d.where + " COLOR_0");
+      if (d.colours.components() < 3)
+        throwInputError(d.where + ": COLOR_0 is neither a VEC3 nor a VEC4");
+      if (d.colours.count() != d.positions.count())
+        throwInputError(d.where + ": COLOR_0 has " + std::to_string(d.colours.count()) +
+                        " colours for " + std::to_string(d.positions.count()) + " vertices");
+      d.hasColours = d.coloured = true;
+    }
+    if (primitive.material >= 0) {
+      if (size_t(primitive.material) >= model_.materials.size())
+        throwInputError(d.where + ": no material " + std::to_string(primitive.material));
+      const tinygltf::PbrMetallicRoughness& pbr =
+          model_.materials[size_t(primitive.material)].pbrMetallicRoughness;
+      for (size_t k = 0; k < 3 && k < pbr.baseColorFactor.size(); ++k)
+        d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
+      d.coloured = true;
+      if (pbr.baseColorTexture.index >= 0) {
+        const std::string set = "TEXCOORD_" + std::to_string(pbr.baseColorTexture.texCoord);
+        if (attribute(set.c_str()) < 0)
+          throwInputError(d.where + ": its material has a texture but no " + set);
+        d.texCoords = AccessorView(model_, attribute(set.c_str()), d.where + " " + set);
+        if (d.texCoords.components() != 2 || d.texCoords.count() != d.positions.count())
+          throwInputError(d.where + ": " + set + " is not one VEC2 per vertex");
+        d.texture = textureOf(pbr.baseColorTexture.index, d.where);
+      }
+    }
+    anyColour_ |= d.coloured;
+  }
+
+  int32_t textureOf(int index, const std::string& where) {
+    if (const auto found = textureIndex_.find(index); found != textureIndex_.end())
+      return found->second;
+    if (size_t(index) >= model_.textures.size())
+      throwInputError(where + ": no texture " + std::to_string(index));
+    const tinygltf::Texture& t = model_.textures[size_t(index)];
+    const std::string at =
+        path() + ": texture " + std::to_string(index) + " (image " + std::to_string(t.source) + ")";
+    if (t.source < 0 || size_t(t.source) >= model_.images.size())
+      throwInputError(at + ": no such image");
+    const tinygltf::Image& image = model_.images[size_t(t.source)];
+    if (image.width <= 0 || image.height <= 0 || image.component < 3 ||
+        (image.bits != 8 && image.bits != 16) ||
+        image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
+                                  size_t(image.bits / 8))
+      throwInputError(at + ": the image could not be decoded");
+    TextureRef ref;
+    ref.path = image.uri.empty() ? path() : image.uri;
+    ref.place = at;
+    if (t.sampler >= 0 && size_t(t.sampler) < model_.samplers.size())
+      ref.wrapU = wrapOf(model_.samplers[size_t(t.sampler)].wrapS),
+      ref.wrapV = wrapOf(model_.samplers[size_t(t.sampler)].wrapT);
+    auto rgb = std::make_shared<std::vector<float>>(size_t(image.width) * size_t(image.height) * 3);
+    const size_t texels = size_t(image.width) * size_t(image.height);
+    for (size_t i = 0; i < texels; ++i)
+      for (size_t k = 0; k < 3; ++k) {
+        const size_t at8 = i * size_t(image.component) + k;
+        const float code =
+            image.bits == 8
+                ? image.image[at8] / 255.0f
+                : float(uint16_t(image.image[2 * at8] | image.image[2 * at8 + 1] << 8)) / 65535.0f;
+        (*rgb)[i * 3 + k] = srgbToLinear(code);  // glTF's baseColorTexture is sRGB
+      }
+    ref.decoded = rgb;
+    ref.width = image.width, ref.height = image.height;
+    textures_.push_back(std::move(ref));
+    return textureIndex_[index] = int32_t(textures_.size() - 1);
+  }
+
+  void emit(const Draw& d, uint64_t t, std::vector<Triangle>& out) {
+    uint64_t corner[3];
+    if (d.mode == TINYGLTF_MODE_TRIANGLES)
+      corner[0] = 3 * t, corner[1] = 3 * t + 1, corner[2] = 3 * t + 2;
+    else if (d.mode == TINYGLTF_MODE_TRIANGLE_FAN)
+      corner[0] = 0, corner[1] = t + 1, corner[2] = t + 2;
+    else if (t % 2 == 0)
+      corner[0] = t, corner[1] = t + 1, corner[2] = t + 2;
+    else
+      corner[0] = t + 1, corner[1] = t, corner[2] = t + 2;
+    uint64_t vertex[3];
+    Triangle tri;
+    for (int k = 0; k < 3; ++k) {
+      vertex[k] = d.indexed ? uint64_t(d.indices.get(corner[k], 0)) : corner[k];
+      if (vertex[k] >= d.positions.count()) {
+        if (skipBad_) return void(++skipped_);
+        throwInputError(d.where + ": triangle " + std::to_string(t) + ": vertex index " +
+                        std::to_string(vertex[k]) + " out of range (" +
+                        std::to_string(d.positions.count()) + " vertices)");
+      }
+      tri.v[k] = transform(d.matrix, {d.positions.get(vertex[k], 0), d.positions.get(vertex[k], 1),
+                                      d.positions.get(vertex[k], 2)});
+    }
+    if (!isFinite(tri)) {
+      if (skipBad_) return void(++skipped_);
+      throwInputError(d.where + ": triangle " + std::to_string(t) + ": NaN or infinite coordinate");
+    }
+    out.push_back(tri);
+    if (!anyColour_) return;
+    SurfaceColour s;
+    s.coloured = d.coloured;
+    s.texture = d.texture;
+    for (int k = 0; k < 3; ++k) {
+      for (int c = 0; c < 3; ++c)
+        s.corner[size_t(k)][size_t(c)] =
+            d.factor[size_t(c)] *
+            (d.hasColours ? float(std::clamp(d.colours.get(vertex[k], c), 0.0, 1.0)) : 1.0f);
+      if (d.texture >= 0) {
+        const double u = d.texCoords.get(vertex[k], 0), v = d.texCoords.get(vertex[k], 1);
+        if (!std::isfinite(u) || !std::isfinite(v))
+          throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
+                          ": texture coordinate is NaN or infinite");
+        s.uv[size_t(k)] = {float(u), float(1 - v)};  // glTF's v runs down the image
+      }
+    }
+    colours_.push_back(s);
+  }
+
+  tinygltf::Model model_;
+  bool colour_, skipBad_;
+  bool anyColour_ = false;
+  std::vector<Draw> draws_;
+  size_t draw_ = 0;
+  uint64_t triangle_ = 0;
+  uint64_t skipped_ = 0;
+  std::vector<std::string> warnings_;
+  std::vector<SurfaceColour> colours_;
+  std::vector<TextureRef> textures_;
+  std::map<int, int32_t> textureIndex_;
+};
+
+}  // namespace
+
+std::unique_ptr<TriangleStream> openGltfStream(const MeshSource& source,
+                                               const ReadOptions& options) {
+  return std::make_unique<GltfTriangleStream>(source, options);
+}
+
+}  // namespace svodag

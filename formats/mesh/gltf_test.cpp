@@ -1,0 +1,128 @@
+// glTF 2.0 through tinygltf: positions under node transforms, colours from
+// baseColorFactor, COLOR_0 and baseColorTexture, and the faults.
+#include <cmath>
+
+#include "formats/mesh/mesh_test_support.h"
+
+namespace svodag {
+
+using namespace test;
+
+namespace {
+
+std::string base64(const std::string& bytes) {
+  static const char* const digits =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    uint32_t n = uint32_t(uint8_t(bytes[i])) << 16;
+    if (i + 1 < bytes.size()) n |= uint32_t(uint8_t(bytes[i + 1])) << 8;
+    if (i + 2 < bytes.size()) n |= uint32_t(uint8_t(bytes[i + 2]));
+    out += digits[n >> 18 & 63];
+    out += digits[n >> 12 & 63];
+    out += i + 1 < bytes.size() ? digits[n >> 6 & 63] : '=';
+    out += i + 2 < bytes.size() ? digits[n & 63] : '=';
+  }
+  return out;
+}
+
+template <typename T>
+void put(std::string& bytes, T value) {
+  bytes.append(reinterpret_cast<const char*>(&value), sizeof value);
+}
+
+// One triangle, (0,0,0) (1,0,0) (0,1,0), with COLOR_0 of `colours` entries
+// (float RGB), under a node translated by (10, 0, 0) and scaled by 2;
+// `material` goes into the primitive, `more` into the top-level object.
+std::string triangleGltf(int colours, const std::string& material, const std::string& more = "") {
+  std::string buffer;
+  for (float c : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) put(buffer, c);
+  for (int i = 0; i < colours; ++i)
+    for (float c : {0.25f * float(i), 0.5f, 1.0f}) put(buffer, c);
+  const std::string colourAccessor = colours > 0
+                                         ? R"(,{"bufferView":1,"componentType":5126,"count":)" +
+                                               std::to_string(colours) + R"(,"type":"VEC3"})"
+                                         : "";
+  const std::string colourView = colours > 0 ? R"(,{"buffer":0,"byteOffset":36,"byteLength":)" +
+                                                   std::to_string(12 * colours) + "}"
+                                             : "";
+  return R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],)"
+         R"("nodes":[{"mesh":0,"translation":[10,0,0],"scale":[2,2,2]}],)"
+         R"("meshes":[{"primitives":[{"attributes":{"POSITION":0)" +
+         std::string(colours > 0 ? R"(,"COLOR_0":1)" : "") + "}" + material +
+         "}]}],"
+         R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]})" +
+         colourAccessor + "]," + R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36})" +
+         colourView + "]," + R"("buffers":[{"byteLength":)" + std::to_string(buffer.size()) +
+         R"(,"uri":"data:application/octet-stream;base64,)" + base64(buffer) + R"("}])" + more +
+         "}";
+}
+
+std::vector<SurfaceColour> coloursOf(const std::string& path,
+                                     std::vector<Triangle>* triangles = nullptr) {
+  auto stream = openTriangleStream(path);
+  std::vector<Triangle> part;
+  std::vector<SurfaceColour> colours;
+  while (stream->next(part, 64) > 0) {
+    if (triangles) triangles->insert(triangles->end(), part.begin(), part.end());
+    if (stream->colours())
+      colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  }
+  return colours;
+}
+
+}  // namespace
+
+TEST(GltfReader, NodeTransformsAndVertexColoursTimesTheBaseColourFactor) {
+  const std::string path = writeFile(
+      "tri.gltf",
+      triangleGltf(3, R"(,"material":0)",
+                   R"(,"materials":[{"pbrMetallicRoughness":{"baseColorFactor":[0.5,1,1,1]}}])"));
+  std::vector<Triangle> triangles;
+  const std::vector<SurfaceColour> colours = coloursOf(path, &triangles);
+  ASSERT_EQ(triangles.size(), 1u);
+  EXPECT_EQ(triangles[0].v[1], (Point3{12, 0, 0}));
+  EXPECT_EQ(triangles[0].v[2], (Point3{10, 2, 0}));
+  ASSERT_EQ(colours.size(), 1u);
+  EXPECT_TRUE(colours[0].coloured);
+  EXPECT_EQ(colours[0].corner[2],
+            (LinearRgb{0.25f, 0.5f, 1.0f}));  // COLOR_0 is linear, times the factor
+  EXPECT_EQ(colours[0].texture, -1);
+}
+
+TEST(GltfReader, WithoutColourTheStreamHasNoneAndAColourCountMustMatch) {
+  EXPECT_TRUE(coloursOf(writeFile("plain.gltf", triangleGltf(0, ""))).empty());
+  const std::string bad = writeFile("bad.gltf", triangleGltf(2, ""));
+  EXPECT_EQ(streamError(bad), bad + ": mesh 0 primitive 0: COLOR_0 has 2 colours for 3 vertices");
+  const std::string junk = writeFile("junk.glb", "glTF but not really");
+  EXPECT_EQ(streamError(junk).rfind(junk + ": ", 0), 0u) << streamError(junk);
+}
+
+TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
+  const std::string root = "/work/shared/data/colour/";
+  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  // The avocado's glTF turns it 180 degrees about y in a node; its OBJ has that baked in.
+  std::vector<Triangle> gltf, obj;
+  const std::vector<SurfaceColour> colours = coloursOf(root + "avocado/Avocado_lite.gltf", &gltf);
+  coloursOf(root + "avocado/Avocado_lite.obj", &obj);
+  ASSERT_EQ(gltf.size(), obj.size());
+  double worst = 0;
+  for (size_t t = 0; t < gltf.size(); ++t)
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a)
+        worst = std::max(worst, std::abs(gltf[t].v[k][a] - obj[t].v[k][a]));
+  EXPECT_LT(worst, 1e-6);
+  ASSERT_EQ(colours.size(), gltf.size());
+  EXPECT_EQ(colours[0].texture, 0);
+  auto glb = openTriangleStream(root + "lee-perry-smith/LeePerrySmith_plain.glb");
+  std::vector<Triangle> part;
+  uint64_t count = 0;
+  while (glb->next(part, 4096) > 0) count += part.size();
+  EXPECT_EQ(count, 17684u);
+  const std::vector<TextureRef> textures = glb->textures();
+  ASSERT_EQ(textures.size(), 1u);
+  ASSERT_TRUE(textures[0].decoded);
+  EXPECT_EQ(textures[0].width, 1024);
+}
+
+}  // namespace svodag
