@@ -14,6 +14,9 @@
 #include <cstring>
 #include <map>
 
+#include <draco/compression/decode.h>
+#include <draco/mesh/mesh.h>
+
 #include "core/error.h"
 #include "formats/mesh/readers.h"
 
@@ -103,6 +106,20 @@ class AccessorView {
     data_ = buffer.data() + start;
   }
 
+  // Values decoded elsewhere (a Draco primitive's), `components` floats or one u32 each.
+  AccessorView(const float* values, size_t count, int components)
+      : data_(reinterpret_cast<const unsigned char*>(values)),
+        stride_(sizeof(float) * size_t(components)),
+        count_(count),
+        components_(components),
+        type_(TINYGLTF_COMPONENT_TYPE_FLOAT) {}
+  AccessorView(const uint32_t* values, size_t count)
+      : data_(reinterpret_cast<const unsigned char*>(values)),
+        stride_(4),
+        count_(count),
+        components_(1),
+        type_(TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT) {}
+
   size_t count() const { return count_; }
   int components() const { return components_; }
   double get(size_t i, int c) const {
@@ -145,6 +162,9 @@ struct Draw {
   bool indexed = false, hasColours = false, coloured = false;
   LinearRgb factor{1, 1, 1};
   int32_t texture = -1;
+  // A Draco primitive's attributes and corners, decoded, which the views above view.
+  std::shared_ptr<std::map<std::string, std::vector<float>>> decodedAttributes;
+  std::shared_ptr<std::vector<uint32_t>> decodedCorners;
   uint64_t triangleCount() const {
     const uint64_t n = indexed ? indices.count() : positions.count();
     return mode == TINYGLTF_MODE_TRIANGLES ? n / 3 : n >= 3 ? n - 2 : 0;
@@ -255,8 +275,6 @@ class GltfTriangleStream final : public TriangleStream {
     d.where = path() + ": mesh " + std::to_string(mesh) + " primitive " + std::to_string(index);
     d.matrix = m;
     d.mode = primitive.mode < 0 ? TINYGLTF_MODE_TRIANGLES : primitive.mode;
-    if (primitive.extensions.count("KHR_draco_mesh_compression"))
-      throwInputError(d.where + ": KHR_draco_mesh_compression is not supported yet");
     if (d.mode != TINYGLTF_MODE_TRIANGLES && d.mode != TINYGLTF_MODE_TRIANGLE_STRIP &&
         d.mode != TINYGLTF_MODE_TRIANGLE_FAN) {
       warnings_.push_back(d.where + ": points or lines (mode " + std::to_string(d.mode) +
@@ -267,6 +285,13 @@ class GltfTriangleStream final : public TriangleStream {
       const auto found = primitive.attributes.find(name);
       return found == primitive.attributes.end() ? -1 : found->second;
     };
+    if (const auto draco = primitive.extensions.find("KHR_draco_mesh_compression");
+        draco != primitive.extensions.end()) {
+      decodeDraco(draco->second, d);
+      if (colour_) addColour(primitive, attribute, d);
+      draws_.push_back(std::move(d));
+      return;
+    }
     if (attribute("POSITION") < 0) throwInputError(d.where + ": no POSITION attribute");
     d.positions = AccessorView(model_, attribute("POSITION"), d.where + " POSITION");
     if (d.positions.components() != 3) throwInputError(d.where + ": POSITION is not a VEC3");
@@ -278,10 +303,78 @@ class GltfTriangleStream final : public TriangleStream {
     draws_.push_back(std::move(d));
   }
 
+  // The view of attribute `name`: decoded from Draco, or the primitive's accessor; false without
+  // it.
+  template <typename Attribute>
+  bool viewOf(const Attribute& attribute, const Draw& d, const std::string& name,
+              AccessorView& view) const {
+    if (d.decodedAttributes) {
+      const auto found = d.decodedAttributes->find(name);
+      if (found == d.decodedAttributes->end()) return false;
+      const int components = name == "POSITION" ? 3 : name.starts_with("TEXCOORD") ? 2 : 4;
+      view =
+          AccessorView(found->second.data(), found->second.size() / size_t(components), components);
+      return true;
+    }
+    if (attribute(name.c_str()) < 0) return false;
+    view = AccessorView(model_, attribute(name.c_str()), d.where + " " + name);
+    return true;
+  }
+
+  // KHR_draco_mesh_compression: the primitive's bufferView decoded, its attributes by their Draco
+  // ids.
+  void decodeDraco(const tinygltf::Value& extension, Draw& d) {
+    const std::string at = d.where + ": KHR_draco_mesh_compression";
+    const tinygltf::Value& viewIndex = extension.Get("bufferView");
+    const tinygltf::Value& ids = extension.Get("attributes");
+    if (!viewIndex.IsInt() || !ids.IsObject())
+      throwInputError(at + ": no bufferView or attributes");
+    const int v = viewIndex.GetNumberAsInt();
+    if (v < 0 || size_t(v) >= model_.bufferViews.size())
+      throwInputError(at + ": no buffer view " + std::to_string(v));
+    const tinygltf::BufferView& view = model_.bufferViews[size_t(v)];
+    if (view.buffer < 0 || size_t(view.buffer) >= model_.buffers.size() ||
+        view.byteOffset + view.byteLength > model_.buffers[size_t(view.buffer)].data.size())
+      throwInputError(at + ": buffer view " + std::to_string(v) + " lies outside its buffer");
+    draco::DecoderBuffer buffer;
+    buffer.Init(reinterpret_cast<const char*>(model_.buffers[size_t(view.buffer)].data.data() +
+                                              view.byteOffset),
+                view.byteLength);
+    draco::Decoder decoder;
+    auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
+    if (!decoded.ok()) throwInputError(at + ": " + decoded.status().error_msg_string());
+    const std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
+    d.decodedAttributes = std::make_shared<std::map<std::string, std::vector<float>>>();
+    for (const std::string& name : ids.Keys()) {
+      const tinygltf::Value& id = ids.Get(name);
+      const draco::PointAttribute* a =
+          id.IsInt() ? mesh->GetAttributeByUniqueId(uint32_t(id.GetNumberAsInt())) : nullptr;
+      if (!a) throwInputError(at + ": attribute " + name + " names no Draco attribute");
+      const int components = name == "POSITION" ? 3 : name.starts_with("TEXCOORD") ? 2 : 4;
+      std::vector<float>& values = (*d.decodedAttributes)[name];
+      values.assign(size_t(mesh->num_points()) * size_t(components), 1.0f);  // a missing alpha is 1
+      const int8_t read = int8_t(std::min<int>(components, a->num_components()));
+      for (uint32_t p = 0; p < mesh->num_points(); ++p)
+        if (!a->ConvertValue<float>(a->mapped_index(draco::PointIndex(p)), read,
+                                    &values[size_t(p) * size_t(components)]))
+          throwInputError(at + ": attribute " + name + " of point " + std::to_string(p) +
+                          " cannot be read");
+    }
+    if (!d.decodedAttributes->count("POSITION")) throwInputError(at + ": no POSITION attribute");
+    d.decodedCorners = std::make_shared<std::vector<uint32_t>>();
+    for (uint32_t f = 0; f < mesh->num_faces(); ++f)
+      for (int k = 0; k < 3; ++k)
+        d.decodedCorners->push_back(mesh->face(draco::FaceIndex(f))[k].value());
+    const std::vector<float>& positions = d.decodedAttributes->at("POSITION");
+    d.positions = AccessorView(positions.data(), positions.size() / 3, 3);
+    d.indices = AccessorView(d.decodedCorners->data(), d.decodedCorners->size());
+    d.indexed = true;
+    d.mode = TINYGLTF_MODE_TRIANGLES;
+  }
+
   template <typename Attribute>
   void addColour(const tinygltf::Primitive& primitive, const Attribute& attribute, Draw& d) {
-    if (const int c = attribute("COLOR_0"); c >= 0) {
-      d.colours = AccessorView(model_, c, d.where + " COLOR_0");
+    if (viewOf(attribute, d, "COLOR_0", d.colours)) {
       if (d.colours.components() < 3)
         throwInputError(d.where + ": COLOR_0 is neither a VEC3 nor a VEC4");
       if (d.colours.count() != d.positions.count())
@@ -299,9 +392,8 @@ class GltfTriangleStream final : public TriangleStream {
       d.coloured = true;
       if (pbr.baseColorTexture.index >= 0) {
         const std::string set = "TEXCOORD_" + std::to_string(pbr.baseColorTexture.texCoord);
-        if (attribute(set.c_str()) < 0)
+        if (!viewOf(attribute, d, set, d.texCoords))
           throwInputError(d.where + ": its material has a texture but no " + set);
-        d.texCoords = AccessorView(model_, attribute(set.c_str()), d.where + " " + set);
         if (d.texCoords.components() != 2 || d.texCoords.count() != d.positions.count())
           throwInputError(d.where + ": " + set + " is not one VEC2 per vertex");
         d.texture = textureOf(pbr.baseColorTexture.index, d.where);

@@ -1,6 +1,7 @@
 // glTF 2.0 through tinygltf: positions under node transforms, colours from
 // baseColorFactor, COLOR_0 and baseColorTexture, and the faults.
 #include <cmath>
+#include <cstdlib>
 
 #include "formats/mesh/mesh_test_support.h"
 
@@ -123,6 +124,49 @@ TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
   ASSERT_EQ(textures.size(), 1u);
   ASSERT_TRUE(textures[0].decoded);
   EXPECT_EQ(textures[0].width, 1024);
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
+  if (std::system("command -v draco_encoder >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "draco_encoder is not on PATH";
+  const std::string ply =
+      writeFile("dc.ply",
+                "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                "0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n");
+  const std::string drc = tempPath("dc.drc");
+  ASSERT_EQ(std::system(
+                ("draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 >/dev/null 2>&1").c_str()),
+            0);
+  std::ifstream in(drc, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string gltf =
+      R"({"asset":{"version":"2.0"},"extensionsUsed":["KHR_draco_mesh_compression"],)"
+      R"("extensionsRequired":["KHR_draco_mesh_compression"],"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1},"extensions":)"
+      R"({"KHR_draco_mesh_compression":{"bufferView":0,"attributes":{"POSITION":0,"COLOR_0":1}}}}]}],)"
+      R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},)"
+      R"({"componentType":5121,"normalized":true,"count":3,"type":"VEC3"}],)"
+      R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":)" +
+      std::to_string(bytes.size()) + R"(}],"buffers":[{"byteLength":)" +
+      std::to_string(bytes.size()) + R"(,"uri":"data:application/octet-stream;base64,)" +
+      base64(bytes) + R"("}]})";
+  std::vector<Triangle> triangles;
+  const std::vector<SurfaceColour> colours = coloursOf(writeFile("dc.gltf", gltf), &triangles);
+  ASSERT_EQ(triangles.size(), 1u);
+  EXPECT_EQ(canonical(triangles), canonical({Triangle{{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}}));
+  ASSERT_EQ(colours.size(), 1u);
+  // Whatever order Draco gives the corners, each keeps its colour: red at the origin.
+  for (int k = 0; k < 3; ++k)
+    if (triangles[0].v[size_t(k)] == Point3{0, 0, 0})
+      EXPECT_EQ(colours[0].corner[size_t(k)], (LinearRgb{1, 0, 0}));
 }
 
 }  // namespace svodag
