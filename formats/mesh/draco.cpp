@@ -1,6 +1,8 @@
 // Draco (.drc) through libdraco. Draco decodes a whole buffer at once, so
 // unlike the other readers this one holds the decoded mesh in memory; .drc
 // files are compressed ~10x or more, which keeps that acceptable.
+#include <algorithm>
+
 #include <draco/compression/decode.h>
 #include <draco/mesh/mesh.h>
 
@@ -65,6 +67,8 @@ class DracoTriangleStream final : public TriangleStream {
  public:
   DracoTriangleStream(const MeshSource& source, const ReadOptions& options)
       : TriangleStream(source.path), decoded_(decodeDraco(source)), skipBad_(options.skipBad) {
+    // A colour attribute (docs/colour.md): sRGB, as the PLY it was encoded from.
+    if (options.colour) colours_ = decoded_.mesh->GetNamedAttribute(draco::GeometryAttribute::COLOR);
     // The same rule as the other readers: without skipBad a bad vertex is an
     // error even when no triangle uses it.
     Point3 p;
@@ -76,6 +80,7 @@ class DracoTriangleStream final : public TriangleStream {
 
   size_t next(std::vector<Triangle>& out, size_t max) override {
     out.clear();
+    colour_.clear();
     const uint32_t faces = decoded_.mesh->num_faces();
     const uint32_t points = decoded_.mesh->num_points();
     while (out.size() < max && face_ < faces) {
@@ -92,17 +97,39 @@ class DracoTriangleStream final : public TriangleStream {
           good = false;
         }
       }
+      if (good) {
+        out.push_back(t);
+        if (colours_) colour_.push_back(colourOf(corners));
+      } else {
+        ++skipped_;
+      }
       ++face_;
-      if (good) out.push_back(t);
-      else ++skipped_;
     }
     return out.size();
   }
 
   uint64_t skippedTriangles() const override { return skipped_; }
+  const std::vector<SurfaceColour>* colours() const override { return colours_ ? &colour_ : nullptr; }
 
  private:
+  SurfaceColour colourOf(const draco::Mesh::Face& corners) const {
+    SurfaceColour s;
+    s.coloured = true;
+    for (int k = 0; k < 3; ++k) {
+      float rgb[3] = {1, 1, 1};
+      const int8_t read = int8_t(std::min<int>(3, colours_->num_components()));
+      if (!colours_->ConvertValue<float>(colours_->mapped_index(corners[k]), read, rgb) || !std::isfinite(rgb[0]) ||
+          !std::isfinite(rgb[1]) || !std::isfinite(rgb[2]))
+        throwInputError(path() + ": vertex " + std::to_string(corners[k].value()) + ": its colour cannot be read");
+      // Integer colours convert normalized to [0, 1]; float ones are taken as [0, 1] too.
+      for (int c = 0; c < 3; ++c) s.corner[size_t(k)][size_t(c)] = srgbToLinear(rgb[c]);
+    }
+    return s;
+  }
+
   DecodedDraco decoded_;
+  const draco::PointAttribute* colours_ = nullptr;
+  std::vector<SurfaceColour> colour_;  // of the last batch
   bool skipBad_;
   uint32_t face_ = 0;
   uint64_t skipped_ = 0;

@@ -36,6 +36,33 @@ TEST(DracoReader, APointCloudIsNotAMesh) {
   EXPECT_NE(readMeshError(path).find("cloud.drc: a Draco point cloud, not a mesh"), std::string::npos);
 }
 
+TEST(DracoReader, AColourAttributeColoursTheTriangles) {
+  if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
+  const std::string ply = writeFile("dcol.ply",
+                                    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                    "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                                    "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                                    "0 0 0 255 0 0\n1 0 0 0 128 0\n0 1 0 0 0 255\n3 0 1 2\n");
+  const std::string drc = tempPath("dcol.drc");
+  ASSERT_EQ(std::system(("draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 >/dev/null 2>&1").c_str()), 0);
+  auto stream = openTriangleStream(drc);
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 8), 1u);
+  ASSERT_TRUE(stream->colours());
+  const SurfaceColour& c = stream->colours()->at(0);
+  for (int k = 0; k < 3; ++k)
+    if (part[0].v[size_t(k)] == Point3{1, 0, 0}) EXPECT_EQ(c.corner[size_t(k)], (LinearRgb{0, srgb8ToLinear(128), 0}));
+  ReadOptions off;
+  off.colour = false;
+  auto plain = openTriangleStream(drc, off);
+  ASSERT_EQ(plain->next(part, 8), 1u);
+  EXPECT_FALSE(plain->colours());
+  // A mesh without a colour attribute has none.
+  auto none = openTriangleStream(encode("nocolour.drc", ""));
+  none->next(part, 8);
+  EXPECT_FALSE(none->colours());
+}
+
 TEST(DracoReader, NotADracoFile) {
   const std::string path = writeFile("garbage.drc", "this is not draco at all");
   EXPECT_NE(streamError(path).find("garbage.drc: not a Draco file"), std::string::npos) << streamError(path);
