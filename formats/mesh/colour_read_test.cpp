@@ -17,7 +17,13 @@ struct Coloured {
   std::vector<TextureRef> textures;
 };
 
-Coloured streamColoured(const std::string& path, const ReadOptions& options = {}) {
+ReadOptions withColour() {
+  ReadOptions options;
+  options.colour = true;
+  return options;
+}
+
+Coloured streamColoured(const std::string& path, const ReadOptions& options = withColour()) {
   auto stream = openTriangleStream(path, options);
   Coloured out;
   std::vector<Triangle> part;
@@ -31,6 +37,18 @@ Coloured streamColoured(const std::string& path, const ReadOptions& options = {}
   }
   out.textures = stream->textures();
   return out;
+}
+
+std::string streamError(const ReadOptions& options, const std::string& path) {
+  return test::streamError(path, options);
+}
+
+std::vector<std::string> streamWarningsWithColour(const std::string& path) {
+  auto stream = openTriangleStream(path, withColour());
+  std::vector<Triangle> part;
+  while (stream->next(part, 64) > 0) {
+  }
+  return stream->warnings();
 }
 
 LinearRgb srgb8(uint8_t r, uint8_t g, uint8_t b) {
@@ -116,9 +134,7 @@ TEST(ColourRead, WithoutColourOrWithColourOffTheStreamHasNone) {
                      "property uchar red\nproperty uchar green\nproperty uchar blue\n"
                      "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
                      "0 0 0 1 2 3\n1 0 0 1 2 3\n1 1 0 1 2 3\n0 1 0 1 2 3\n3 0 1 2\n");
-  ReadOptions off;
-  off.colour = false;
-  const Coloured none = streamColoured(coloured, off);
+  const Coloured none = streamColoured(coloured, ReadOptions{});
   EXPECT_FALSE(none.hasColours);
   EXPECT_EQ(flat(none.triangles), flat(streamColoured(coloured).triangles));
 }
@@ -131,7 +147,7 @@ TEST(ColourRead, PlyColourFaultsNameTheFileAndThePlace) {
                                    "property list uchar int vertex_indices\nend_header\n"
                                    "0 0 0 1 1\n1 0 0 1 1\n1 1 0 1 1\n0 1 0 1 1\n3 0 1 2\n");
   EXPECT_FALSE(streamColoured(partial).hasColours);
-  EXPECT_EQ(streamWarnings(partial),
+  EXPECT_EQ(streamWarningsWithColour(partial),
             std::vector<std::string>{
                 partial + ":3: element 'vertex': some of red, green and blue but not all three; "
                           "read without colour"});
@@ -140,7 +156,7 @@ TEST(ColourRead, PlyColourFaultsNameTheFileAndThePlace) {
                          "property int red\nproperty int green\nproperty int blue\n"
                          "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
                          "0 0 0 1 1 1\n1 0 0 1 1 1\n1 1 0 1 1 1\n0 1 0 1 1 1\n");
-  EXPECT_EQ(streamWarnings(badType),
+  EXPECT_EQ(streamWarningsWithColour(badType),
             std::vector<std::string>{
                 badType + ":3: element 'vertex': colour property 'blue' is neither uchar, ushort, "
                           "float nor double; read without colour"});
@@ -149,7 +165,7 @@ TEST(ColourRead, PlyColourFaultsNameTheFileAndThePlace) {
                      "property float red\nproperty float green\nproperty float blue\n"
                      "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
                      "0 0 0 1 1 1\n1 0 0 1 nan 1\n1 1 0 1 1 1\n0 1 0 1 1 1\n");
-  EXPECT_EQ(streamError(nan), nan + ": vertex 1: colour 'green' is NaN or infinite");
+  EXPECT_EQ(streamError(withColour(), nan), nan + ": vertex 1: colour 'green' is NaN or infinite");
 }
 
 TEST(ColourRead, ObjFlatColoursTexturesAndWrapModes) {
@@ -180,10 +196,8 @@ TEST(ColourRead, ObjFlatColoursTexturesAndWrapModes) {
   EXPECT_EQ(c.textures[0].place, dir + "/m.mtl:5");
   EXPECT_EQ(c.textures[0].wrapU, WrapMode::Clamp);
   EXPECT_EQ(c.textures[1].wrapV, WrapMode::Repeat);
-  // --no-colour reads neither the MTL nor the coordinates.
-  ReadOptions off;
-  off.colour = false;
-  EXPECT_FALSE(streamColoured(dir + "/m.obj", off).hasColours);
+  // Colour off reads neither the MTL nor the coordinates.
+  EXPECT_FALSE(streamColoured(dir + "/m.obj", ReadOptions{}).hasColours);
 }
 
 TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
@@ -196,24 +210,27 @@ TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
     std::ofstream(dir + "/" + name) << text;
     return dir + "/" + name;
   };
-  EXPECT_EQ(streamError(obj("a.obj", "mtllib missing.mtl\n")),
+  EXPECT_EQ(streamError(withColour(), obj("a.obj", "mtllib missing.mtl\n")),
             dir + "/missing.mtl:3: texture " + dir + "/gone.png: " + std::strerror(ENOENT));
-  EXPECT_EQ(streamError(obj("b.obj", "mtllib ok.mtl\nv 0 0 0\nvt nan 0\n")),
+  EXPECT_EQ(streamError(withColour(), obj("b.obj", "mtllib ok.mtl\nv 0 0 0\nvt nan 0\n")),
             dir + "/b.obj:3: vt: texture coordinate is NaN or infinite");
   EXPECT_EQ(
-      streamError(obj("c.obj", "mtllib ok.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")),
+      streamError(withColour(),
+                  obj("c.obj", "mtllib ok.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")),
       dir +
           "/c.obj:6: face 0: corner '1' has no texture coordinate, and its material 'a' has a "
           "texture (" +
           dir + "/ok.mtl:2)");
   EXPECT_EQ(
-      streamError(obj(
-          "d.obj", "mtllib ok.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n")),
+      streamError(
+          withColour(),
+          obj("d.obj",
+              "mtllib ok.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n")),
       dir +
           "/d.obj:7: face 0: corner '2/2': texture coordinate index 2 out of range (1 texture "
           "coordinates)");
   std::ofstream(dir + "/opt.mtl") << "newmtl a\nmap_Kd -s 2 2 1 t.png\n";
-  EXPECT_EQ(streamError(obj("e.obj", "mtllib opt.mtl\n")),
+  EXPECT_EQ(streamError(withColour(), obj("e.obj", "mtllib opt.mtl\n")),
             dir + "/opt.mtl:2: map_Kd option -s (a texture offset or scale) is not supported");
   // An MTL that is not there: the shape is read, uncoloured, with a warning.
   const std::string lone =
@@ -221,10 +238,32 @@ TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
   const Coloured c = streamColoured(lone);
   ASSERT_EQ(c.colours.size(), 1u);
   EXPECT_FALSE(c.colours[0].coloured);
-  const std::vector<std::string> warnings = streamWarnings(lone);
+  const std::vector<std::string> warnings = streamWarningsWithColour(lone);
   ASSERT_EQ(warnings.size(), 2u);
   EXPECT_EQ(warnings[0], lone + ":1: material library " + dir + "/nowhere.mtl: " +
                              std::strerror(ENOENT) + "; its materials are uncoloured");
+}
+
+TEST(ColourRead, EveryCorpusMeshReadsAlikeWithColourOnAndOff) {
+  // The readers' hostile corpus: colour on gives the same triangles, or the same error.
+  for (const auto& entry :
+       std::filesystem::directory_iterator(std::string(SVODAG_SOURCE_DIR) + "/tests/corpus/mesh")) {
+    const std::string path = entry.path().string();
+    std::string off, on;
+    std::vector<Triangle> plain, coloured;
+    try {
+      plain = streamAll(path);
+    } catch (const std::exception& e) {
+      off = e.what();
+    }
+    try {
+      coloured = streamAll(path, withColour());
+    } catch (const std::exception& e) {
+      on = e.what();
+    }
+    EXPECT_EQ(on, off) << path;
+    EXPECT_EQ(flat(coloured), flat(plain)) << path;
+  }
 }
 
 TEST(ColourRead, TheSampleScansReadWithAColourPerTriangle) {

@@ -45,20 +45,20 @@ TEST(DracoReader, AColourAttributeColoursTheTriangles) {
                                     "0 0 0 255 0 0\n1 0 0 0 128 0\n0 1 0 0 0 255\n3 0 1 2\n");
   const std::string drc = tempPath("dcol.drc");
   ASSERT_EQ(std::system(("draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 >/dev/null 2>&1").c_str()), 0);
-  auto stream = openTriangleStream(drc);
+  ReadOptions colour;
+  colour.colour = true;
+  auto stream = openTriangleStream(drc, colour);
   std::vector<Triangle> part;
   ASSERT_EQ(stream->next(part, 8), 1u);
   ASSERT_TRUE(stream->colours());
   const SurfaceColour& c = stream->colours()->at(0);
   for (int k = 0; k < 3; ++k)
     if (part[0].v[size_t(k)] == Point3{1, 0, 0}) EXPECT_EQ(c.corner[size_t(k)], (LinearRgb{0, srgb8ToLinear(128), 0}));
-  ReadOptions off;
-  off.colour = false;
-  auto plain = openTriangleStream(drc, off);
+  auto plain = openTriangleStream(drc);
   ASSERT_EQ(plain->next(part, 8), 1u);
   EXPECT_FALSE(plain->colours());
   // A mesh without a colour attribute has none.
-  auto none = openTriangleStream(encode("nocolour.drc", ""));
+  auto none = openTriangleStream(encode("nocolour.drc", ""), colour);
   none->next(part, 8);
   EXPECT_FALSE(none->colours());
 }

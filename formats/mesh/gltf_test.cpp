@@ -59,9 +59,15 @@ std::string triangleGltf(int colours, const std::string& material, const std::st
          "}";
 }
 
+ReadOptions withColour() {
+  ReadOptions options;
+  options.colour = true;
+  return options;
+}
+
 std::vector<SurfaceColour> coloursOf(const std::string& path,
                                      std::vector<Triangle>* triangles = nullptr) {
-  auto stream = openTriangleStream(path);
+  auto stream = openTriangleStream(path, withColour());
   std::vector<Triangle> part;
   std::vector<SurfaceColour> colours;
   while (stream->next(part, 64) > 0) {
@@ -94,7 +100,8 @@ TEST(GltfReader, NodeTransformsAndVertexColoursTimesTheBaseColourFactor) {
 TEST(GltfReader, WithoutColourTheStreamHasNoneAndAColourCountMustMatch) {
   EXPECT_TRUE(coloursOf(writeFile("plain.gltf", triangleGltf(0, ""))).empty());
   const std::string bad = writeFile("bad.gltf", triangleGltf(2, ""));
-  EXPECT_EQ(streamError(bad), bad + ": mesh 0 primitive 0: COLOR_0 has 2 colours for 3 vertices");
+  EXPECT_EQ(streamError(bad, withColour()),
+            bad + ": mesh 0 primitive 0: COLOR_0 has 2 colours for 3 vertices");
   const std::string junk = writeFile("junk.glb", "glTF but not really");
   EXPECT_EQ(streamError(junk).rfind(junk + ": ", 0), 0u) << streamError(junk);
 }
@@ -115,7 +122,7 @@ TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
   EXPECT_LT(worst, 1e-6);
   ASSERT_EQ(colours.size(), gltf.size());
   EXPECT_EQ(colours[0].texture, 0);
-  auto glb = openTriangleStream(root + "lee-perry-smith/LeePerrySmith_plain.glb");
+  auto glb = openTriangleStream(root + "lee-perry-smith/LeePerrySmith_plain.glb", withColour());
   std::vector<Triangle> part;
   uint64_t count = 0;
   while (glb->next(part, 4096) > 0) count += part.size();

@@ -25,8 +25,10 @@ struct ReadOptions {
   uint64_t vertexMemoryBudget = uint64_t{1} << 30;
   // Where such temporary files go (default: the system temporary directory).
   std::string temporaryDirectory;
-  // Read the surface's colour where the format has one (--no-colour: false).
-  bool colour = true;
+  // Read the surface's colour where the format has one. Off, no colour is
+  // read at all (an OBJ's MTL is not opened): what every caller that does
+  // not use colour gets, so its inputs read as before colour.
+  bool colour = false;
 };
 
 class TriangleStream {
