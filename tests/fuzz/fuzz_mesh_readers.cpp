@@ -45,10 +45,11 @@ struct Outcome {
   uint64_t hash = 14695981039346656037ull;  // FNV-1a over the coordinates' bits
 };
 
-Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, size_t batch) {
+Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, size_t batch, bool colour = false) {
   Outcome outcome;
   ReadOptions options;
   options.skipBad = skipBad;
+  options.colour = colour;
   try {
     const auto stream = openMeshStream(MeshSource{name, bytes}, options);
     std::vector<Triangle> out;
@@ -57,6 +58,8 @@ Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, siz
       if (n != out.size()) bug(name, "next() returned a count other than what it appended", std::to_string(n));
       if (n > batch) bug(name, "next() appended more triangles than asked for", std::to_string(n));
       if (n == 0) break;
+      if (const auto* colours = stream->colours(); colours && colours->size() != n)
+        bug(name, "colours() does not hold one colour per triangle", std::to_string(colours->size()));
       for (const Triangle& t : out) {
         if (!isFinite(t)) bug(name, "a triangle with a NaN or infinite coordinate got through", skipBad ? "skipBad" : "strict");
         for (const Point3& p : t.v)
@@ -86,6 +89,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   for (const char* name : {"fuzz-input.ply", "fuzz-input.obj", "fuzz-input.stl", "fuzz-input.off"}) {
     const Outcome strict = drain(name, bytes, /*skipBad=*/false, 64);
     const Outcome lenient = drain(name, bytes, /*skipBad=*/true, 5);
+    // Colour may add errors (a NaN colour), never change the triangles of a file that reads.
+    const Outcome coloured = drain(name, bytes, /*skipBad=*/false, 64, /*colour=*/true);
+    if (!coloured.failed && (strict.failed || coloured.hash != strict.hash))
+      bug(name, "reading colour changed the triangles", std::to_string(coloured.triangles) + " triangles with colour");
     if (!strict.failed && (lenient.failed || lenient.skipped != 0 || lenient.triangles != strict.triangles ||
                            lenient.hash != strict.hash))
       bug(name, "skipBad changed the result of a file that reads without errors",

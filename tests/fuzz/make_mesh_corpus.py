@@ -66,6 +66,23 @@ def extras_ply():
     return header + body
 
 
+def colour_ply():
+    # Per-vertex uchar colours and a per-face ushort colour (docs/colour.md).
+    header = ply_header("ascii", len(VERTICES), len(POLYGONS),
+                        vertex_props=("float x", "float y", "float z", "uchar red", "uchar green", "uchar blue"),
+                        after="property ushort red\nproperty ushort green\nproperty ushort blue")
+    body = "".join("%g %g %g %d %d %d\n" % (v + (40 * i, 255 - 40 * i, 128)) for i, v in enumerate(VERTICES))
+    body += "".join("%d %s %d 0 65535\n" % (len(p), " ".join(map(str, p)), 9000 * i) for i, p in enumerate(POLYGONS))
+    return header + body.encode()
+
+
+def colour_obj():
+    # Texture coordinates on every corner; its mtllib is not there (read uncoloured, with a warning).
+    text = "mtllib absent.mtl\nusemtl skin\n" + "".join("v %g %g %g\nvt 0.%d 0.5\n" % (v + (i,)) for i, v in enumerate(VERTICES))
+    text += "".join("f %s\n" % " ".join("%d/%d" % (k + 1, k + 1) for k in p) for p in POLYGONS)
+    return text.encode()
+
+
 def obj():
     return ("# a comment\nmtllib scene.mtl\no thing\nv 0 0 0\nv 1 0 0\r\nv +1 1.75 0 1.0\nvt 0 0\nvn 0 0 1\n"
             "g group\nusemtl stone\ns 1\n\n   v -2.5 1 0.25\nf 1 2 3 4\nv 0.5 0.5 \\\n  3\nf 1/1 2/1 5/1\n"
@@ -102,6 +119,8 @@ def files():
     yield "valid-binary-float-indices.ply", binary_ply("little", index="f", index_name="float")
     yield "valid-extras.ply", extras_ply()
     yield "valid.obj", obj()
+    yield "valid-colour.ply", colour_ply()
+    yield "valid-colour-vt.obj", colour_obj()
     yield "valid-ascii.stl", ascii_stl()
     yield "valid-binary.stl", binary_stl()
     yield "valid-binary-solid-header.stl", binary_stl(header=b"solid but binary")
