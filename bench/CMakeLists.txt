@@ -4,6 +4,9 @@ target_link_libraries(voxelize_bench PRIVATE svodag::pipeline svodag::formats Op
 
 add_executable(accuracy_bench accuracy/accuracy_bench.cpp)
 target_link_libraries(accuracy_bench PRIVATE svodag::pipeline svodag::formats nlohmann_json::nlohmann_json)
+# Voxelization with and without colour (docs/colour.md, "Cost").
+add_executable(colour_time colour/colour_time.cpp)
+target_link_libraries(colour_time PRIVATE svodag::pipeline svodag::formats)
 add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh
 
 # Ray tracing against Embree (triangles) and OpenVDB (voxels): bench/trace/run.sh.
