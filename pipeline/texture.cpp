@@ -136,7 +136,8 @@ ReaderModule loadReader(const std::string& path) {
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath) {
   std::vector<Texture> textures;
-  const bool needsReader = std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
+  const bool needsReader =
+      std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
   const ReaderModule reader = needsReader ? loadReader(readerPath) : ReaderModule{};
   for (const TextureRef& ref : refs) {
     if (ref.decoded) {

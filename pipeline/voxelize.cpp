@@ -18,18 +18,24 @@ namespace svodag {
 
 std::string modeName(VoxelMode mode) {
   switch (mode) {
-    case VoxelMode::Conservative: return "conservative";
-    case VoxelMode::Thin: return "thin";
-    case VoxelMode::Sample: return "sample";
-    case VoxelMode::Exact: return "exact";
+    case VoxelMode::Conservative:
+      return "conservative";
+    case VoxelMode::Thin:
+      return "thin";
+    case VoxelMode::Sample:
+      return "sample";
+    case VoxelMode::Exact:
+      return "exact";
   }
   return "?";
 }
 
 VoxelMode parseMode(const std::string& name) {
-  for (VoxelMode m : {VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample, VoxelMode::Exact})
+  for (VoxelMode m :
+       {VoxelMode::Conservative, VoxelMode::Thin, VoxelMode::Sample, VoxelMode::Exact})
     if (modeName(m) == name) return m;
-  throw Error(ErrorKind::Usage, "--mode " + name + ": expected conservative, thin, sample or exact");
+  throw Error(ErrorKind::Usage,
+              "--mode " + name + ": expected conservative, thin, sample or exact");
 }
 
 std::string fillName(Fill fill) { return fill == Fill::Solid ? "solid" : "surface"; }
@@ -50,34 +56,43 @@ void checkVoxelPrecision(const Bounds& bounds, double voxelSize, const std::stri
   };
   // A subnormal voxel size has fewer than 53 bits: the grid itself would be rounded.
   if (voxelSize < std::numeric_limits<double>::min())
-    throw Error(ErrorKind::Input, name + ": the voxel size " + text(voxelSize) +
-                                      " is below the smallest normal double (about 2.2e-308); scale the mesh up");
+    throw Error(ErrorKind::Input,
+                name + ": the voxel size " + text(voxelSize) +
+                    " is below the smallest normal double (about 2.2e-308); scale the mesh up");
   double magnitude = 0;
-  for (int a = 0; a < 3; ++a) magnitude = std::max({magnitude, std::abs(bounds.min[a]), std::abs(bounds.max[a])});
-  // Doubles near the coordinates farther apart than a voxel: the voxels would follow the input's rounding.
+  for (int a = 0; a < 3; ++a)
+    magnitude = std::max({magnitude, std::abs(bounds.min[a]), std::abs(bounds.max[a])});
+  // Doubles near the coordinates farther apart than a voxel: the voxels would follow the input's
+  // rounding.
   if (magnitude * std::numeric_limits<double>::epsilon() > voxelSize)
-    throw Error(ErrorKind::Input, name + ": the voxel size " + text(voxelSize) + " is finer than the spacing of doubles at the mesh's coordinates (" +
-                                      text(magnitude) + "); move the mesh nearer the origin or use a lower depth");
+    throw Error(ErrorKind::Input,
+                name + ": the voxel size " + text(voxelSize) +
+                    " is finer than the spacing of doubles at the mesh's coordinates (" +
+                    text(magnitude) + "); move the mesh nearer the origin or use a lower depth");
 }
 
 }  // namespace
 
 WorldTransform fitGrid(const Bounds& bounds, int depth, const std::string& name) {
   if (depth < kMinDepth || depth > kMaxDepth)
-    throw Error(ErrorKind::Usage, "--depth " + std::to_string(depth) + " outside [" + std::to_string(kMinDepth) + ", " +
-                                      std::to_string(kMaxDepth) + "]");
+    throw Error(ErrorKind::Usage, "--depth " + std::to_string(depth) + " outside [" +
+                                      std::to_string(kMinDepth) + ", " + std::to_string(kMaxDepth) +
+                                      "]");
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, bounds.max[a] - bounds.min[a]);
-  if (!(extent > 0)) throw Error(ErrorKind::Input, name + ": the mesh has zero extent; give --voxel-size");
+  if (!(extent > 0))
+    throw Error(ErrorKind::Input, name + ": the mesh has zero extent; give --voxel-size");
   const WorldTransform t{bounds.min, extent / double(uint64_t{1} << depth)};
   if (!std::isfinite(extent) || !t.isValid() || !(t.voxelSize > 0))
-    throw Error(ErrorKind::Input, name + ": the mesh's extent (" + std::to_string(extent) + ") gives no usable grid");
+    throw Error(ErrorKind::Input,
+                name + ": the mesh's extent (" + std::to_string(extent) + ") gives no usable grid");
   checkVoxelPrecision(bounds, t.voxelSize, name);
   return t;
 }
 
 int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string& name) {
-  if (!(voxelSize > 0) || !std::isfinite(voxelSize)) throw Error(ErrorKind::Usage, "--voxel-size must be a positive number");
+  if (!(voxelSize > 0) || !std::isfinite(voxelSize))
+    throw Error(ErrorKind::Usage, "--voxel-size must be a positive number");
   double extent = 0;
   for (int a = 0; a < 3; ++a) extent = std::max(extent, bounds.max[a] - bounds.min[a]);
   const double cells = extent / voxelSize;
@@ -89,8 +104,9 @@ int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string&
       checkVoxelPrecision(bounds, voxelSize, name);  // as fitGrid does for --depth
       return depth;
     }
-  throw Error(ErrorKind::Usage, name + ": --voxel-size " + size + " needs more than 2^" + std::to_string(kMaxDepth) + " voxels per axis (" +
-                                    count + " along the longest extent)");
+  throw Error(ErrorKind::Usage, name + ": --voxel-size " + size + " needs more than 2^" +
+                                    std::to_string(kMaxDepth) + " voxels per axis (" + count +
+                                    " along the longest extent)");
 }
 
 namespace {
@@ -143,17 +159,19 @@ bool polygonTouchesSquare(const Vec3* p, int count, int a, int b, int s, int64_t
   const double x0 = double(pa), x1 = double(pa + 1), y0 = double(pb), y1 = double(pb + 1);
   double loA = p[0][a], hiA = p[0][a], loB = p[0][b], hiB = p[0][b];
   for (int i = 1; i < count; ++i)
-    loA = std::min(loA, p[i][a]), hiA = std::max(hiA, p[i][a]), loB = std::min(loB, p[i][b]), hiB = std::max(hiB, p[i][b]);
+    loA = std::min(loA, p[i][a]), hiA = std::max(hiA, p[i][a]), loB = std::min(loB, p[i][b]),
+    hiB = std::max(hiB, p[i][b]);
   if (hiA < x0 || loA > x1 || hiB < y0 || loB > y1) return false;
   for (int i = 0; i < count; ++i) {
     const Vec3 &from = p[i], &to = p[(i + 1) % count];
     // The inward normal is s * (-(to_b - from_b), to_a - from_a); its signs are exact comparisons.
-    const bool right = s > 0 ? to[b] < from[b] : to[b] > from[b], up = s > 0 ? to[a] > from[a] : to[a] < from[a];
-    if (s * orientation2d(from[a], from[b], to[a], to[b], right ? x1 : x0, up ? y1 : y0) < 0) return false;
+    const bool right = s > 0 ? to[b] < from[b] : to[b] > from[b],
+               up = s > 0 ? to[a] > from[a] : to[a] < from[a];
+    if (s * orientation2d(from[a], from[b], to[a], to[b], right ? x1 : x0, up ? y1 : y0) < 0)
+      return false;
   }
   return true;
 }
-
 
 // Every test of the conservative fast path for one triangle, as affine
 // functions of the cell (pa, pb, pc) that must all be >= 0 for the cell to
@@ -174,9 +192,11 @@ struct TriangleConstraints {
   double K[8], A[8], B[8], C[8], error[8];
   double normalError[3];
 
-  TriangleConstraints(const Vec3 v[3], const Vec3& n, const int sign[3], int a, int b, int c, const CellRange& range) {
+  TriangleConstraints(const Vec3 v[3], const Vec3& n, const int sign[3], int a, int b, int c,
+                      const CellRange& range) {
     double far[3];
-    for (int k = 0; k < 3; ++k) far[k] = double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1);
+    for (int k = 0; k < 3; ++k)
+      far[k] = double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1);
     // Edge functions of the projection onto (p, q) with orientation s, as
     // f = np * P + nq * Q + d (P, Q the cell's coordinates on axes p, q).
     auto edges = [&](int p, int q, int s, double np[3], double nq[3], double d[3], double err[3]) {
@@ -185,8 +205,10 @@ struct TriangleConstraints {
         np[i] = -e[q] * s;
         nq[i] = e[p] * s;
         d[i] = -(np[i] * v[i][p] + nq[i] * v[i][q]) + std::max(0.0, np[i]) + std::max(0.0, nq[i]);
-        err[i] = kTolerance * (std::abs(np[i]) * (std::abs(v[i][p]) + far[p] + 1) + std::abs(nq[i]) * (std::abs(v[i][q]) + far[q] + 1));
-        if (s == 0) np[i] = 0, nq[i] = 0, d[i] = 1, err[i] = 0;  // standing on the plane: always passes
+        err[i] = kTolerance * (std::abs(np[i]) * (std::abs(v[i][p]) + far[p] + 1) +
+                               std::abs(nq[i]) * (std::abs(v[i][q]) + far[q] + 1));
+        if (s == 0)
+          np[i] = 0, nq[i] = 0, d[i] = 1, err[i] = 0;  // standing on the plane: always passes
       }
     };
     edges(a, b, sign[c], colA, colB, colK, colError);
@@ -211,15 +233,18 @@ struct TriangleConstraints {
     // Projection onto (b, c): P = pb, Q = pc. Projection onto (c, a): P = pc, Q = pa.
     double np[3], nq[3], d[3], err[3];
     edges(b, c, sign[a], np, nq, d, err);
-    for (int i = 0; i < 3; ++i) K[2 + i] = d[i], A[2 + i] = 0, B[2 + i] = np[i], C[2 + i] = nq[i], error[2 + i] = err[i];
+    for (int i = 0; i < 3; ++i)
+      K[2 + i] = d[i], A[2 + i] = 0, B[2 + i] = np[i], C[2 + i] = nq[i], error[2 + i] = err[i];
     edges(c, a, sign[b], np, nq, d, err);
-    for (int i = 0; i < 3; ++i) K[5 + i] = d[i], A[5 + i] = nq[i], B[5 + i] = 0, C[5 + i] = np[i], error[5 + i] = err[i];
+    for (int i = 0; i < 3; ++i)
+      K[5 + i] = d[i], A[5 + i] = nq[i], B[5 + i] = 0, C[5 + i] = np[i], error[5 + i] = err[i];
   }
 
   Decision column(double pa, double pb) const {
     if (columnAlways) return Decision::In;
     Decision result = Decision::In;
-    for (int i = 0; i < 3; ++i) result = both(result, decide(colA[i] * pa + colB[i] * pb + colK[i], colError[i]));
+    for (int i = 0; i < 3; ++i)
+      result = both(result, decide(colA[i] * pa + colB[i] * pb + colK[i], colError[i]));
     return result;
   }
 
@@ -275,13 +300,13 @@ struct TriangleConstraints {
   }
 };
 
-
 // Cells whose closed cube meets the triangle's bounding box (exact: a
 // coordinate exactly on the grid plane k touches cells k-1 and k).
 CellRange touchedCells(const Vec3 v[3], int64_t gridSize) {
   CellRange r;
   for (int a = 0; a < 3; ++a) {
-    const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
+    const double lo = std::min({v[0][a], v[1][a], v[2][a]}),
+                 hi = std::max({v[0][a], v[1][a], v[2][a]});
     r.lo[a] = std::max<int64_t>(0, int64_t(std::max(-1.0, std::ceil(lo))) - 1);
     r.hi[a] = std::min<int64_t>(gridSize - 1, int64_t(std::min(double(gridSize), std::floor(hi))));
   }
@@ -290,7 +315,8 @@ CellRange touchedCells(const Vec3 v[3], int64_t gridSize) {
 
 CellRange intersect(const CellRange& r, const CellRange& window) {
   CellRange out;
-  for (int a = 0; a < 3; ++a) out.lo[a] = std::max(r.lo[a], window.lo[a]), out.hi[a] = std::min(r.hi[a], window.hi[a]);
+  for (int a = 0; a < 3; ++a)
+    out.lo[a] = std::max(r.lo[a], window.lo[a]), out.hi[a] = std::min(r.hi[a], window.hi[a]);
   return out;
 }
 
@@ -302,7 +328,8 @@ bool covers(const CellRange& box, const CellRange& r) {
 
 bool outsideGrid(const Vec3 v[3], int64_t gridSize) {
   for (int a = 0; a < 3; ++a) {
-    const double lo = std::min({v[0][a], v[1][a], v[2][a]}), hi = std::max({v[0][a], v[1][a], v[2][a]});
+    const double lo = std::min({v[0][a], v[1][a], v[2][a]}),
+                 hi = std::max({v[0][a], v[1][a], v[2][a]});
     if (!(hi >= 0) || !(lo <= double(gridSize))) return true;
   }
   return false;
@@ -369,8 +396,10 @@ PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double h
 // its computed coordinates widened by `margin`.
 void cellsOfPolygon(const Polygon& poly, int axis, double margin, int64_t& first, int64_t& last) {
   double lo = INFINITY, hi = -INFINITY;
-  for (int i = 0; i < poly.size; ++i) lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
-  constexpr double kBeyondAnyGrid = double(int64_t{1} << (kMaxDepth + 1));  // clamped first: no overflow
+  for (int i = 0; i < poly.size; ++i)
+    lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
+  constexpr double kBeyondAnyGrid =
+      double(int64_t{1} << (kMaxDepth + 1));  // clamped first: no overflow
   first = std::max(first, int64_t(std::ceil(std::clamp(lo - margin, -2.0, kBeyondAnyGrid))) - 1);
   last = std::min(last, int64_t(std::floor(std::clamp(hi + margin, -2.0, kBeyondAnyGrid))));
 }
@@ -392,7 +421,8 @@ class Footprint {
       far = std::max(far, double(std::max(std::abs(range.lo[k]), std::abs(range.hi[k])) + 1));
     }
     margin_ = 1e-9 * far + extraMargin;  // far above the clipping's rounding (about 1e-15 of `far`)
-    usable_ = far < 0x1p60;  // beyond 2^60 voxels the clipping's differences could overflow: no narrowing
+    usable_ =
+        far < 0x1p60;  // beyond 2^60 voxels the clipping's differences could overflow: no narrowing
   }
 
   // Narrows [first, last] to the rows along a where the triangle meets
@@ -401,8 +431,10 @@ class Footprint {
   bool rowsInBox(int a, const CellRange& box, int64_t& first, int64_t& last) const {
     if (!usable_) return true;
     const int b = (a + 1) % 3, c = (a + 2) % 3;
-    Polygon piece = clipToSlab(whole_, b, double(box.lo[b]) - margin_, double(box.hi[b] + 1) + margin_);
-    if (piece.size > 0) piece = clipToSlab(piece, c, double(box.lo[c]) - margin_, double(box.hi[c] + 1) + margin_);
+    Polygon piece =
+        clipToSlab(whole_, b, double(box.lo[b]) - margin_, double(box.hi[b] + 1) + margin_);
+    if (piece.size > 0)
+      piece = clipToSlab(piece, c, double(box.lo[c]) - margin_, double(box.hi[c] + 1) + margin_);
     if (piece.size == 0) return false;
     cellsOfPolygon(piece, a, margin_, first, last);
     return first <= last;
@@ -436,9 +468,15 @@ class Footprint {
 }  // namespace
 
 Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode, Fill fill)
-    : transform_(transform), depth_(depth), gridSize_(int64_t{1} << depth), mode_(mode), fill_(fill), bricks_(depth) {
+    : transform_(transform),
+      depth_(depth),
+      gridSize_(int64_t{1} << depth),
+      mode_(mode),
+      fill_(fill),
+      bricks_(depth) {
   for (int a = 0; a < 3; ++a) window_.lo[a] = 0, window_.hi[a] = gridSize_ - 1;
-  if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
+  if (depth < kMinDepth || depth > kMaxDepth)
+    throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
   if (!transform.isValid()) throw Error(ErrorKind::Usage, "the world transform is not valid");
 }
 
@@ -447,24 +485,29 @@ void Voxelizer::add(std::span<const Triangle> triangles) {
   for (const Triangle& t : triangles) {
     // Division, not multiplication by the inverse: one rounding per coordinate.
     for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) v[k][a] = (t.v[k][a] - transform_.origin[a]) / transform_.voxelSize;
+      for (int a = 0; a < 3; ++a)
+        v[k][a] = (t.v[k][a] - transform_.origin[a]) / transform_.voxelSize;
     addInVoxelUnits(v);
   }
 }
 
 void Voxelizer::enableColour(const std::vector<Texture>& textures) {
-  if (fill_ == Fill::Solid) throw Error(ErrorKind::Usage, "colour is not computed with --fill solid; give --no-colour");
+  if (fill_ == Fill::Solid)
+    throw Error(ErrorKind::Usage, "colour is not computed with --fill solid; give --no-colour");
   textures_ = &textures;
 }
 
 void Voxelizer::add(std::span<const Triangle> triangles, std::span<const SurfaceColour> colours) {
-  if (colours.size() != triangles.size()) throw Error(ErrorKind::Internal, "a colour for each triangle expected");
+  if (colours.size() != triangles.size())
+    throw Error(ErrorKind::Internal, "a colour for each triangle expected");
   Vec3 v[3];
   for (size_t i = 0; i < triangles.size(); ++i) {
     for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) v[k][a] = (triangles[i].v[k][a] - transform_.origin[a]) / transform_.voxelSize;
+      for (int a = 0; a < 3; ++a)
+        v[k][a] = (triangles[i].v[k][a] - transform_.origin[a]) / transform_.voxelSize;
     addInVoxelUnits(v);
-    if (textures_ && colours[i].coloured && !outsideGrid(v, gridSize_)) colourTriangle(v, colours[i]);
+    if (textures_ && colours[i].coloured && !outsideGrid(v, gridSize_))
+      colourTriangle(v, colours[i]);
   }
 }
 
@@ -511,10 +554,14 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
   if (outsideGrid(v, gridSize_)) return;
   if (fill_ == Fill::Solid) return collectCrossings(v);
   switch (mode_) {
-    case VoxelMode::Conservative: return conservative(v, false);
-    case VoxelMode::Exact: return conservative(v, true);
-    case VoxelMode::Thin: return thin(v);
-    case VoxelMode::Sample: return sample(v);
+    case VoxelMode::Conservative:
+      return conservative(v, false);
+    case VoxelMode::Exact:
+      return conservative(v, true);
+    case VoxelMode::Thin:
+      return thin(v);
+    case VoxelMode::Sample:
+      return sample(v);
   }
 }
 
@@ -523,8 +570,8 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
 // AVX2 and fused multiply-adds. Fusing changes roundings, never voxels: every
 // decision is taken against an error bound far above either rounding, and
 // the ambiguous ones exactly, so each build gives `exact`'s voxels.
-__attribute__((target_clones("default", "arch=x86-64-v2", "arch=x86-64-v3")))
-void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
+__attribute__((target_clones("default", "arch=x86-64-v2", "arch=x86-64-v3"))) void
+Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // `range` bounds the error estimates; `loop` (range within the window) bounds
   // the cells visited, so a window changes which cells are visited, never how
   // a cell is decided.
@@ -533,7 +580,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   if (loop.empty()) return;
   auto exact = [&](const int64_t cell[3]) {
     ++stats_.exactTests;
-    if (exactTriangleTouchesCell(v[0], v[1], v[2], {cell[0], cell[1], cell[2]})) bricks_.set(cell[0], cell[1], cell[2]);
+    if (exactTriangleTouchesCell(v[0], v[1], v[2], {cell[0], cell[1], cell[2]}))
+      bricks_.set(cell[0], cell[1], cell[2]);
   };
   const int sign[3] = {exactNormalSign(v, 0), exactNormalSign(v, 1), exactNormalSign(v, 2)};
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
@@ -543,7 +591,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     // longest axis; each slab's piece of the segment bounds its cells.
     Vec3 lo = v[0], hi = v[0];
     for (int k = 1; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[k][a]), hi[a] = std::max(hi[a], v[k][a]);
+      for (int a = 0; a < 3; ++a)
+        lo[a] = std::min(lo[a], v[k][a]), hi[a] = std::max(hi[a], v[k][a]);
     int longest = 0;
     for (int a = 1; a < 3; ++a)
       if (hi[a] - lo[a] > hi[longest] - lo[longest]) longest = a;
@@ -565,11 +614,13 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x)
         for (int64_t y = loop.lo[1]; y <= loop.hi[1]; ++y)
           for (int64_t z = loop.lo[2]; z <= loop.hi[2]; ++z) bricks_.set(x, y, z);
-      stats_.candidatePairs += uint64_t(loop.hi[0] - loop.lo[0] + 1) * uint64_t(loop.hi[1] - loop.lo[1] + 1) *
+      stats_.candidatePairs += uint64_t(loop.hi[0] - loop.lo[0] + 1) *
+                               uint64_t(loop.hi[1] - loop.lo[1] + 1) *
                                uint64_t(loop.hi[2] - loop.lo[2] + 1);
       return;
     }
-    const bool inPlane = !exactOnly && flatAxes == 1 && sign[0] == 0 && sign[1] == 0 && sign[2] == 0;
+    const bool inPlane =
+        !exactOnly && flatAxes == 1 && sign[0] == 0 && sign[1] == 0 && sign[2] == 0;
     const Vec3 ends[2] = {*p, *q};
     const Vec3 d = sub(*q, *p);
     int64_t cell[3];
@@ -587,15 +638,18 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         hi2[a] = std::min(loop.hi[a], int64_t(std::floor(std::max(x0, x1) + margin)));
       }
       lo2[longest] = hi2[longest] = k;
-      // Each pair sent to the oracle is a candidate too: the report's "N of M decided exactly" has N <= M.
+      // Each pair sent to the oracle is a candidate too: the report's "N of M decided exactly" has
+      // N <= M.
       if (lo2[0] <= hi2[0] && lo2[1] <= hi2[1] && lo2[2] <= hi2[2])
-        stats_.candidatePairs += uint64_t(hi2[0] - lo2[0] + 1) * uint64_t(hi2[1] - lo2[1] + 1) * uint64_t(hi2[2] - lo2[2] + 1);
+        stats_.candidatePairs += uint64_t(hi2[0] - lo2[0] + 1) * uint64_t(hi2[1] - lo2[1] + 1) *
+                                 uint64_t(hi2[2] - lo2[2] + 1);
       for (cell[0] = lo2[0]; cell[0] <= hi2[0]; ++cell[0])
         for (cell[1] = lo2[1]; cell[1] <= hi2[1]; ++cell[1])
           for (cell[2] = lo2[2]; cell[2] <= hi2[2]; ++cell[2]) {
             if (!inPlane) {
               exact(cell);
-            } else if (polygonTouchesSquare(ends, 2, (flat + 1) % 3, (flat + 2) % 3, 1, cell[(flat + 1) % 3], cell[(flat + 2) % 3])) {
+            } else if (polygonTouchesSquare(ends, 2, (flat + 1) % 3, (flat + 2) % 3, 1,
+                                            cell[(flat + 1) % 3], cell[(flat + 2) % 3])) {
               bricks_.set(cell[0], cell[1], cell[2]);
             }
           }
@@ -612,7 +666,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // widened by the rounding the computed normal can carry (large only for
   // slivers); the tests then decide each candidate rigorously.
   const double ga = -n[a] / n[c], gb = -n[b] / n[c], t0 = dot(n, v[0]) / n[c];
-  const double lowCorner = std::min(0.0, ga) + std::min(0.0, gb), highCorner = std::max(0.0, ga) + std::max(0.0, gb);
+  const double lowCorner = std::min(0.0, ga) + std::min(0.0, gb),
+               highCorner = std::max(0.0, ga) + std::max(0.0, gb);
   double normalError = 0, extent = 0;
   for (int k = 0; k < 3; ++k) {
     normalError += tests.normalError[k];
@@ -630,7 +685,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // boxes, walls, floors): the plane test is exact, touchedCells already gives
   // the cells along c that touch it (both sides of a grid plane), and the
   // column's square against the projected triangle decides them all, exactly.
-  const bool onAxisPlane = !exactOnly && sign[a] == 0 && sign[b] == 0;  // `exact` stays CGAL's on every pair
+  const bool onAxisPlane =
+      !exactOnly && sign[a] == 0 && sign[b] == 0;  // `exact` stays CGAL's on every pair
   // A sliver's computed normal is noise, and the plane bounds its columns'
   // cells by a wide window: the footprint bounds them instead by what the
   // triangle reaches there (and the row's columns when the projection onto
@@ -644,7 +700,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
   int64_t cell[3];
   double base[8];
-  uint64_t candidates = 0;  // counted here, added to stats_ once: a member would be stored every column
+  uint64_t candidates =
+      0;  // counted here, added to stats_ once: a member would be stored every column
   stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
   for (int64_t pa = paFirst; pa <= paLast; ++pa) {
     // The columns of this row that the projection onto (a, b) may touch. A
@@ -652,16 +709,20 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     // (the bound is far above the rounding of lo and hi), so it is out; each
     // column inside is still decided by the rigorous test.
     int64_t pbFirst = loop.lo[b], pbLast = loop.hi[b];
-    int64_t insideFirst = 1, insideLast = 0;  // columns [insideFirst, insideLast] lie inside the projection
+    int64_t insideFirst = 1,
+            insideLast = 0;  // columns [insideFirst, insideLast] lie inside the projection
     // Narrows [lo, hi] to the columns of this row where every edge function
     // colA pa + colB pb + k + errorSign * colError is >= 0 (> 0 with
     // `strict`), as far as the division can tell.
     auto narrow = [&](const double k[3], double errorSign, bool strict, double& lo, double& hi) {
       for (int i = 0; i < 3; ++i) {
         const double constant = tests.colA[i] * double(pa) + k[i] + errorSign * tests.colError[i];
-        if (tests.colB[i] > 0) lo = std::max(lo, -constant / tests.colB[i]);
-        else if (tests.colB[i] < 0) hi = std::min(hi, -constant / tests.colB[i]);
-        else if (strict ? !(constant > 0) : constant < 0) lo = hi + 1;  // the whole row fails
+        if (tests.colB[i] > 0)
+          lo = std::max(lo, -constant / tests.colB[i]);
+        else if (tests.colB[i] < 0)
+          hi = std::min(hi, -constant / tests.colB[i]);
+        else if (strict ? !(constant > 0) : constant < 0)
+          lo = hi + 1;  // the whole row fails
       }
     };
     if (!exactOnly && !tests.columnAlways) {
@@ -679,8 +740,10 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
       if (insideLo <= insideHi) {
         insideFirst = std::max<int64_t>(pbFirst, int64_t(std::ceil(insideLo)));
         insideLast = std::min<int64_t>(pbLast, int64_t(std::floor(insideHi)));
-        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideFirst))) ++insideFirst;
-        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideLast))) --insideLast;
+        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideFirst)))
+          ++insideFirst;
+        if (insideFirst <= insideLast && !tests.columnInside(double(pa), double(insideLast)))
+          --insideLast;
         if (insideFirst > insideLast || !tests.columnInside(double(pa), double(insideFirst)) ||
             !tests.columnInside(double(pa), double(insideLast)))
           insideFirst = 1, insideLast = 0;
@@ -690,20 +753,26 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
     const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
     for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const bool inside = pb >= insideFirst && pb <= insideLast;
-      Decision column = exactOnly ? Decision::Maybe : inside ? Decision::In : tests.column(double(pa), double(pb));
+      Decision column = exactOnly ? Decision::Maybe
+                        : inside  ? Decision::In
+                                  : tests.column(double(pa), double(pb));
       if (onAxisPlane) {
-        if (column == Decision::Maybe) column = polygonTouchesSquare(v, 3, a, b, sign[c], pa, pb) ? Decision::In : Decision::Out;
+        if (column == Decision::Maybe)
+          column = polygonTouchesSquare(v, 3, a, b, sign[c], pa, pb) ? Decision::In : Decision::Out;
         if (column == Decision::Out) continue;
         const uint64_t columnKey = rowKey | spreadBits3(uint64_t(pb)) << b;
-        for (int64_t pc = loop.lo[c]; pc <= loop.hi[c]; ++pc) bricks_.setKey(columnKey | spreadBits3(uint64_t(pc)) << c);
+        for (int64_t pc = loop.lo[c]; pc <= loop.hi[c]; ++pc)
+          bricks_.setKey(columnKey | spreadBits3(uint64_t(pc)) << c);
         candidates += uint64_t(loop.hi[c] - loop.lo[c] + 1);
         continue;
       }
       if (column == Decision::Out) continue;
       const double t = t0 + ga * double(pa) + gb * double(pb);
       const double lo = t + lowCorner, hi = t + highCorner;
-      int64_t first = std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
-      int64_t last = std::min<int64_t>(loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
+      int64_t first =
+          std::max<int64_t>(loop.lo[c], int64_t(std::max(-2.0, std::ceil(lo - widen))) - 1);
+      int64_t last = std::min<int64_t>(
+          loop.hi[c], int64_t(std::min(double(gridSize_), std::floor(hi + widen))));
       if (first > last || (clipToColumns && !footprint.column(b, pb, c, first, last))) continue;
       cell[a] = pa;
       cell[b] = pb;
@@ -723,7 +792,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
         const double z = double(pc);
         const Decision plane = z >= sureLo && z <= sureHi ? Decision::In : tests.planeCell(base, z);
         if (plane == Decision::Out) continue;
-        const Decision d = inside ? plane : tests.edgeCell(base, z, columnMaybe || plane == Decision::Maybe);
+        const Decision d =
+            inside ? plane : tests.edgeCell(base, z, columnMaybe || plane == Decision::Maybe);
         if (d == Decision::In) {
           bricks_.setKey(columnKey | keyC);
         } else if (d == Decision::Maybe) {
@@ -738,7 +808,8 @@ void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
 
 bool Voxelizer::cellsAlongCMeetWindow(double cLo, double cHi, double normalC, int c) const {
   const int sign = normalC > 0 ? 1 : -1;
-  return cellOfHeight(cHi, sign, gridSize_) >= window_.lo[c] && cellOfHeight(cLo, sign, gridSize_) <= window_.hi[c];
+  return cellOfHeight(cHi, sign, gridSize_) >= window_.lo[c] &&
+         cellOfHeight(cLo, sign, gridSize_) <= window_.hi[c];
 }
 
 void Voxelizer::thin(const Vec3 v[3]) {
@@ -761,7 +832,8 @@ void Voxelizer::thin(const Vec3 v[3]) {
     uLo = std::min(uLo, v[i][a] + v[i][b]), uHi = std::max(uHi, v[i][a] + v[i][b]);
     wLo = std::min(wLo, v[i][a] - v[i][b]), wHi = std::max(wHi, v[i][a] - v[i][b]);
   }
-  const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
+  const double cLo = std::min({v[0][c], v[1][c], v[2][c]}),
+               cHi = std::max({v[0][c], v[1][c], v[2][c]});
   // Heights are clamped to [cLo, cHi] and cellOfHeight is monotone: when
   // those cells miss the window, so does every column (a face on the grid's
   // floor whose cell lies behind it, outside), and the columns are not walked.
@@ -784,8 +856,11 @@ void Voxelizer::thin(const Vec3 v[3]) {
     stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
     for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
       const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
-      if (ca + cb + 0.5 < uLo || ca + cb - 0.5 > uHi || ca - cb + 0.5 < wLo || ca - cb - 0.5 > wHi) continue;
-      if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
+      if (ca + cb + 0.5 < uLo || ca + cb - 0.5 > uHi || ca - cb + 0.5 < wLo || ca - cb - 0.5 > wHi)
+        continue;
+      if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 ||
+          na[2] * ca + nb[2] * cb + d[2] < 0)
+        continue;
       const double t = std::clamp((planeOffset - n[a] * ca - n[b] * cb) / n[c], cLo, cHi);
       const int64_t pc = cellOfHeight(t, n[c] > 0 ? 1 : -1, gridSize_);
       if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
@@ -813,11 +888,18 @@ void Voxelizer::sample(const Vec3 v[3]) {
       nb[i] = e[a] * orientation;
       d[i] = -(na[i] * v[i][a] + nb[i] * v[i][b]);
     }
-    const double cLo = std::min({v[0][c], v[1][c], v[2][c]}), cHi = std::max({v[0][c], v[1][c], v[2][c]});
+    const double cLo = std::min({v[0][c], v[1][c], v[2][c]}),
+                 cHi = std::max({v[0][c], v[1][c], v[2][c]});
     if (!cellsAlongCMeetWindow(cLo, cHi, n[c], c)) continue;  // as in thin
     // Rays through the centres (pa + 1/2, pb + 1/2) inside the projected bounds.
-    const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
-    const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
+    const auto first = [&](int axis) {
+      return std::max(window_.lo[axis],
+                      firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})));
+    };
+    const auto last = [&](int axis) {
+      return std::min(window_.hi[axis],
+                      lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_));
+    };
     // The crossing's height is clamped to the triangle's, maybe far from the
     // exact one where n_c is rounding: the footprint bounds only a and b.
     CellRange box = window_;
@@ -836,7 +918,8 @@ void Voxelizer::sample(const Vec3 v[3]) {
           const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
           const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
           tLo = std::min(tLo, t), tHi = std::max(tHi, t);
-          scale = std::max(scale, std::abs(planeOffset) + std::abs(n[a] * ca) + std::abs(n[b] * cb));
+          scale =
+              std::max(scale, std::abs(planeOffset) + std::abs(n[a] * ca) + std::abs(n[b] * cb));
         }
       const double error = 2 * kTolerance * scale / std::abs(n[c]);
       if (!std::isfinite(tLo) || !std::isfinite(tHi) || !std::isfinite(error)) return false;
@@ -848,13 +931,18 @@ void Voxelizer::sample(const Vec3 v[3]) {
     stats_.rows += uint64_t(std::max<int64_t>(0, paLast - paFirst + 1));
     for (int64_t pa = paFirst; pa <= paLast; ++pa) {
       int64_t pbFirst = first(b), pbLast = last(b);
-      if (!footprint.row(a, pa, b, pbFirst, pbLast) || missesWindow(pa, pa, pbFirst, pbLast)) continue;
+      if (!footprint.row(a, pa, b, pbFirst, pbLast) || missesWindow(pa, pa, pbFirst, pbLast))
+        continue;
       stats_.candidatePairs += uint64_t(pbLast - pbFirst + 1);
       for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
         const double ca = double(pa) + 0.5, cb = double(pb) + 0.5;
-        if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 || na[2] * ca + nb[2] * cb + d[2] < 0) continue;
+        if (na[0] * ca + nb[0] * cb + d[0] < 0 || na[1] * ca + nb[1] * cb + d[1] < 0 ||
+            na[2] * ca + nb[2] * cb + d[2] < 0)
+          continue;
         const double t = (planeOffset - n[a] * ca - n[b] * cb) / n[c];
-        const int64_t pc = cellOfHeight(std::isfinite(t) ? std::clamp(t, cLo, cHi) : 0.5 * (cLo + cHi), n[c] > 0 ? 1 : -1, gridSize_);
+        const int64_t pc =
+            cellOfHeight(std::isfinite(t) ? std::clamp(t, cLo, cHi) : 0.5 * (cLo + cHi),
+                         n[c] > 0 ? 1 : -1, gridSize_);
         if (pc < window_.lo[c] || pc > window_.hi[c]) continue;
         cell[a] = pa, cell[b] = pb, cell[c] = pc;
         bricks_.set(cell[0], cell[1], cell[2]);
@@ -879,11 +967,17 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
   };
   bool owns[3];
   for (int i = 0; i < 3; ++i) owns[i] = ownsEdge(*p[i], *p[(i + 1) % 3]);
-  const double zLo = std::min({v[0][2], v[1][2], v[2][2]}), zHi = std::max({v[0][2], v[1][2], v[2][2]});
+  const double zLo = std::min({v[0][2], v[1][2], v[2][2]}),
+               zHi = std::max({v[0][2], v[1][2], v[2][2]});
   // The window limits the rays (x, y), never the crossings along a ray: the
   // parity of a centre depends on every crossing below it.
-  const auto first = [&](int axis) { return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]}))); };
-  const auto last = [&](int axis) { return std::min(window_.hi[axis], lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_)); };
+  const auto first = [&](int axis) {
+    return std::max(window_.lo[axis], firstCentre(std::min({v[0][axis], v[1][axis], v[2][axis]})));
+  };
+  const auto last = [&](int axis) {
+    return std::min(window_.hi[axis],
+                    lastCentre(std::max({v[0][axis], v[1][axis], v[2][axis]}), gridSize_));
+  };
   // A centre exactly inside the projection lies in one of the footprint's columns.
   const CellRange touched = touchedCells(v, gridSize_);
   Footprint footprint(v, touched, 0.0);
@@ -910,8 +1004,10 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
       // keep the height within the triangle, and finite.
       const double z = (planeOffset - n[0] * cx - n[1] * cy) / n[2];
       if (crossings_.size() >= crossingLimit_)
-        throw MemoryShareExceeded("more than " + std::to_string(crossingLimit_) + " ray crossings of solid fill");
-      crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y), std::isfinite(z) ? std::clamp(z, zLo, zHi) : 0.5 * (zLo + zHi)});
+        throw MemoryShareExceeded("more than " + std::to_string(crossingLimit_) +
+                                  " ray crossings of solid fill");
+      crossings_.push_back({uint64_t(x) * uint64_t(gridSize_) + uint64_t(y),
+                            std::isfinite(z) ? std::clamp(z, zLo, zHi) : 0.5 * (zLo + zHi)});
       ++stats_.crossings;
     }
   }
@@ -932,10 +1028,13 @@ void Voxelizer::fillSolid() {
       i = end;
       continue;
     }
-    const int64_t x = int64_t(crossings_[i].column / uint64_t(gridSize_)), y = int64_t(crossings_[i].column % uint64_t(gridSize_));
+    const int64_t x = int64_t(crossings_[i].column / uint64_t(gridSize_)),
+                  y = int64_t(crossings_[i].column % uint64_t(gridSize_));
     for (; i < end; i += 2) {
-      const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5), double(window_.lo[2]), double(window_.hi[2] + 1)));
-      const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5), double(window_.lo[2]), double(window_.hi[2] + 1)));
+      const int64_t from = int64_t(std::clamp(std::ceil(crossings_[i].z - 0.5),
+                                              double(window_.lo[2]), double(window_.hi[2] + 1)));
+      const int64_t to = int64_t(std::clamp(std::ceil(crossings_[i + 1].z - 0.5),
+                                            double(window_.lo[2]), double(window_.hi[2] + 1)));
       for (int64_t z = from; z < to; ++z) bricks_.set(x, y, z);
     }
   }
@@ -952,7 +1051,8 @@ void Voxelizer::setMemoryLimit(uint64_t bytes) {
 
 void Voxelizer::setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi) {
   for (int a = 0; a < 3; ++a) {
-    if (lo[a] < 0 || hi[a] >= gridSize_ || lo[a] > hi[a]) throw Error(ErrorKind::Internal, "voxelizer window outside the grid");
+    if (lo[a] < 0 || hi[a] >= gridSize_ || lo[a] > hi[a])
+      throw Error(ErrorKind::Internal, "voxelizer window outside the grid");
     window_.lo[a] = lo[a], window_.hi[a] = hi[a];
   }
 }
@@ -972,7 +1072,8 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
   if (first.fill_ == Fill::Solid) {
     // Parity needs every crossing of a ray in one place.
     for (size_t i = 1; i < shares.size(); ++i) {
-      first.crossings_.insert(first.crossings_.end(), shares[i].crossings_.begin(), shares[i].crossings_.end());
+      first.crossings_.insert(first.crossings_.end(), shares[i].crossings_.begin(),
+                              shares[i].crossings_.end());
       shares[i].crossings_.clear();
       shares[i].crossings_.shrink_to_fit();
     }
@@ -999,8 +1100,8 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
   return set;
 }
 
-VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth, VoxelMode mode, Fill fill,
-                      VoxelizeStats* stats, int threads) {
+VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth,
+                      VoxelMode mode, Fill fill, VoxelizeStats* stats, int threads) {
   threads = std::max(1, threads);
   std::vector<Voxelizer> shares;
   for (int i = 0; i < threads; ++i) shares.emplace_back(transform, depth, mode, fill);
@@ -1010,7 +1111,8 @@ VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform,
   constexpr size_t kChunk = 4096;
   auto work = [&](int share) {
     std::vector<Triangle> batch;
-    for (size_t begin = size_t(share) * kChunk; begin < mesh.triangles.size(); begin += size_t(threads) * kChunk) {
+    for (size_t begin = size_t(share) * kChunk; begin < mesh.triangles.size();
+         begin += size_t(threads) * kChunk) {
       batch.clear();
       for (size_t i = begin; i < std::min(begin + kChunk, mesh.triangles.size()); ++i) {
         const auto& t = mesh.triangles[i];
@@ -1023,7 +1125,8 @@ VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform,
   return Voxelizer::finishTogether(shares, stats);
 }
 
-bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const std::array<int64_t, 3>& cell) {
+bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2,
+                          const std::array<int64_t, 3>& cell) {
   const Vec3 centre = {double(cell[0]) + 0.5, double(cell[1]) + 0.5, double(cell[2]) + 0.5};
   const Vec3 w[3] = {sub(v0, centre), sub(v1, centre), sub(v2, centre)};
   const Vec3 e[3] = {sub(w[1], w[0]), sub(w[2], w[1]), sub(w[0], w[2])};

@@ -26,7 +26,6 @@
 
 namespace svodag {
 
-
 enum class VoxelMode { Conservative, Thin, Sample, Exact };
 enum class Fill { Surface, Solid };
 
@@ -48,7 +47,8 @@ int depthForVoxelSize(const Bounds& bounds, double voxelSize, const std::string&
 
 struct VoxelizeStats {
   uint64_t triangles = 0;
-  uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred (thin, sample, solid fill: columns tested)
+  uint64_t candidatePairs = 0;  // triangle/voxel pairs the fast path decided or deferred (thin,
+                                // sample, solid fill: columns tested)
   uint64_t exactTests = 0;      // pairs sent to the exact predicate
   uint64_t rows = 0;            // rows of columns walked (each clips the triangle to its slab)
   uint64_t crossings = 0;       // solid fill: scanline crossings
@@ -131,11 +131,12 @@ class Voxelizer {
 // Convenience for whole meshes in memory, on `threads` threads; the voxels
 // do not depend on the thread count.
 VoxelSet voxelizeMesh(const TriangleMesh& mesh, const WorldTransform& transform, int depth,
-                      VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface, VoxelizeStats* stats = nullptr,
-                      int threads = 1);
+                      VoxelMode mode = VoxelMode::Conservative, Fill fill = Fill::Surface,
+                      VoxelizeStats* stats = nullptr, int threads = 1);
 
 // The separating-axis test in double precision (13 axes, zero axes skipped):
 // a plain reference for tests; not exact near ties.
-bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2, const std::array<int64_t, 3>& cell);
+bool triangleTouchesVoxel(const Vec3& v0, const Vec3& v1, const Vec3& v2,
+                          const std::array<int64_t, 3>& cell);
 
 }  // namespace svodag

@@ -25,16 +25,21 @@ DecodedDraco decodeDraco(const MeshSource& source) {
   buffer.Init(file.begin(), file.size());
   const auto type = draco::Decoder::GetEncodedGeometryType(&buffer);
   if (!type.ok()) throwInputError(path + ": not a Draco file: " + type.status().error_msg_string());
-  if (type.value() == draco::POINT_CLOUD) throwInputError(path + ": a Draco point cloud, not a mesh");
-  if (type.value() != draco::TRIANGULAR_MESH) throwInputError(path + ": not a Draco mesh (unknown geometry type)");
+  if (type.value() == draco::POINT_CLOUD)
+    throwInputError(path + ": a Draco point cloud, not a mesh");
+  if (type.value() != draco::TRIANGULAR_MESH)
+    throwInputError(path + ": not a Draco mesh (unknown geometry type)");
   draco::Decoder decoder;
   auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
   file.throwIfChanged();  // decoded from zero pages: not the file's content
-  if (!decoded.ok()) throwInputError(path + ": cannot decode the Draco mesh: " + decoded.status().error_msg_string());
+  if (!decoded.ok())
+    throwInputError(path +
+                    ": cannot decode the Draco mesh: " + decoded.status().error_msg_string());
   DecodedDraco result;
   result.mesh = std::move(decoded).value();
   result.positions = result.mesh->GetNamedAttribute(draco::GeometryAttribute::POSITION);
-  if (result.positions == nullptr) throwInputError(path + ": the Draco mesh has no position attribute");
+  if (result.positions == nullptr)
+    throwInputError(path + ": the Draco mesh has no position attribute");
   return result;
 }
 
@@ -45,22 +50,25 @@ PointFault positionOf(const DecodedDraco& d, uint32_t point, Point3& p) {
   p = {0, 0, 0};
   // False for a data type libdraco cannot convert, or a value past the end of
   // the attribute's buffer.
-  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3, p.data()))
+  if (!d.positions->ConvertValue<double>(d.positions->mapped_index(draco::PointIndex(point)), 3,
+                                         p.data()))
     return PointFault::Unreadable;
   return isFinite(p) ? PointFault::None : PointFault::NotFinite;
 }
 
 [[noreturn]] void badPoint(const std::string& path, uint32_t point, PointFault fault) {
   throwInputError(path + ": vertex " + std::to_string(point) + ": " +
-                  (fault == PointFault::Unreadable
-                       ? "its position cannot be read (the position attribute has no such value, or a data type "
-                         "that does not convert to numbers)"
-                       : "NaN or infinite coordinate"));
+                  (fault == PointFault::Unreadable ? "its position cannot be read (the position "
+                                                     "attribute has no such value, or a data type "
+                                                     "that does not convert to numbers)"
+                                                   : "NaN or infinite coordinate"));
 }
 
-[[noreturn]] void badIndex(const std::string& path, uint32_t face, uint32_t point, uint32_t points) {
-  throwInputError(path + ": face " + std::to_string(face) + ": vertex index " + std::to_string(point) + " out of range (" +
-                  std::to_string(points) + " vertices)");
+[[noreturn]] void badIndex(const std::string& path, uint32_t face, uint32_t point,
+                           uint32_t points) {
+  throwInputError(path + ": face " + std::to_string(face) + ": vertex index " +
+                  std::to_string(point) + " out of range (" + std::to_string(points) +
+                  " vertices)");
 }
 
 class DracoTriangleStream final : public TriangleStream {
@@ -68,7 +76,8 @@ class DracoTriangleStream final : public TriangleStream {
   DracoTriangleStream(const MeshSource& source, const ReadOptions& options)
       : TriangleStream(source.path), decoded_(decodeDraco(source)), skipBad_(options.skipBad) {
     // A colour attribute (docs/colour.md): sRGB, as the PLY it was encoded from.
-    if (options.colour) colours_ = decoded_.mesh->GetNamedAttribute(draco::GeometryAttribute::COLOR);
+    if (options.colour)
+      colours_ = decoded_.mesh->GetNamedAttribute(draco::GeometryAttribute::COLOR);
     // The same rule as the other readers: without skipBad a bad vertex is an
     // error even when no triangle uses it.
     Point3 p;
@@ -92,7 +101,8 @@ class DracoTriangleStream final : public TriangleStream {
         if (point >= points) {
           if (!skipBad_) badIndex(path(), face_, point, points);
           good = false;
-        } else if (const PointFault fault = positionOf(decoded_, point, t.v[k]); fault != PointFault::None) {
+        } else if (const PointFault fault = positionOf(decoded_, point, t.v[k]);
+                   fault != PointFault::None) {
           if (!skipBad_) badPoint(path(), point, fault);
           good = false;
         }
@@ -109,7 +119,9 @@ class DracoTriangleStream final : public TriangleStream {
   }
 
   uint64_t skippedTriangles() const override { return skipped_; }
-  const std::vector<SurfaceColour>* colours() const override { return colours_ ? &colour_ : nullptr; }
+  const std::vector<SurfaceColour>* colours() const override {
+    return colours_ ? &colour_ : nullptr;
+  }
 
  private:
   SurfaceColour colourOf(const draco::Mesh::Face& corners) const {
@@ -118,9 +130,10 @@ class DracoTriangleStream final : public TriangleStream {
     for (int k = 0; k < 3; ++k) {
       float rgb[3] = {1, 1, 1};
       const int8_t read = int8_t(std::min<int>(3, colours_->num_components()));
-      if (!colours_->ConvertValue<float>(colours_->mapped_index(corners[k]), read, rgb) || !std::isfinite(rgb[0]) ||
-          !std::isfinite(rgb[1]) || !std::isfinite(rgb[2]))
-        throwInputError(path() + ": vertex " + std::to_string(corners[k].value()) + ": its colour cannot be read");
+      if (!colours_->ConvertValue<float>(colours_->mapped_index(corners[k]), read, rgb) ||
+          !std::isfinite(rgb[0]) || !std::isfinite(rgb[1]) || !std::isfinite(rgb[2]))
+        throwInputError(path() + ": vertex " + std::to_string(corners[k].value()) +
+                        ": its colour cannot be read");
       // Integer colours convert normalized to [0, 1]; float ones are taken as [0, 1] too.
       for (int c = 0; c < 3; ++c) s.corner[size_t(k)][size_t(c)] = srgbToLinear(rgb[c]);
     }
@@ -137,7 +150,8 @@ class DracoTriangleStream final : public TriangleStream {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openDracoStream(const MeshSource& source,
+                                                const ReadOptions& options) {
   return std::make_unique<DracoTriangleStream>(source, options);
 }
 
@@ -147,7 +161,8 @@ TriangleMesh readDraco(const std::string& path) {
   const uint32_t points = decoded.mesh->num_points();
   mesh.vertices.resize(points);
   for (uint32_t i = 0; i < points; ++i)
-    if (const PointFault fault = positionOf(decoded, i, mesh.vertices[i]); fault != PointFault::None)
+    if (const PointFault fault = positionOf(decoded, i, mesh.vertices[i]);
+        fault != PointFault::None)
       badPoint(path, i, fault);
   mesh.triangles.reserve(decoded.mesh->num_faces());
   for (uint32_t f = 0; f < decoded.mesh->num_faces(); ++f) {

@@ -10,12 +10,12 @@ namespace {
 
 bool haveDracoEncoder() { return std::system("command -v draco_encoder >/dev/null 2>&1") == 0; }
 
-
 // Encodes the reference mesh with the Draco CLI; positions unquantized, so exact.
 std::string encode(const std::string& name, const std::string& extraFlags) {
   const std::string ply = writeFile(name + ".ply", referencePly());
   const std::string drc = tempPath(name);
-  const std::string command = "draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 " + extraFlags + " >/dev/null 2>&1";
+  const std::string command =
+      "draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 " + extraFlags + " >/dev/null 2>&1";
   EXPECT_EQ(std::system(command.c_str()), 0) << command;
   return drc;
 }
@@ -32,19 +32,24 @@ TEST(DracoReader, RoundTripsTheSameTriangles) {
 TEST(DracoReader, APointCloudIsNotAMesh) {
   if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
   const std::string path = encode("cloud.drc", "-point_cloud");
-  EXPECT_NE(streamError(path).find("cloud.drc: a Draco point cloud, not a mesh"), std::string::npos) << streamError(path);
-  EXPECT_NE(readMeshError(path).find("cloud.drc: a Draco point cloud, not a mesh"), std::string::npos);
+  EXPECT_NE(streamError(path).find("cloud.drc: a Draco point cloud, not a mesh"), std::string::npos)
+      << streamError(path);
+  EXPECT_NE(readMeshError(path).find("cloud.drc: a Draco point cloud, not a mesh"),
+            std::string::npos);
 }
 
 TEST(DracoReader, AColourAttributeColoursTheTriangles) {
   if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
-  const std::string ply = writeFile("dcol.ply",
-                                    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                                    "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
-                                    "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                                    "0 0 0 255 0 0\n1 0 0 0 128 0\n0 1 0 0 0 255\n3 0 1 2\n");
+  const std::string ply =
+      writeFile("dcol.ply",
+                "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                "0 0 0 255 0 0\n1 0 0 0 128 0\n0 1 0 0 0 255\n3 0 1 2\n");
   const std::string drc = tempPath("dcol.drc");
-  ASSERT_EQ(std::system(("draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 >/dev/null 2>&1").c_str()), 0);
+  ASSERT_EQ(std::system(
+                ("draco_encoder -i '" + ply + "' -o '" + drc + "' -qp 0 >/dev/null 2>&1").c_str()),
+            0);
   ReadOptions colour;
   colour.colour = true;
   auto stream = openTriangleStream(drc, colour);
@@ -53,7 +58,8 @@ TEST(DracoReader, AColourAttributeColoursTheTriangles) {
   ASSERT_TRUE(stream->colours());
   const SurfaceColour& c = stream->colours()->at(0);
   for (int k = 0; k < 3; ++k)
-    if (part[0].v[size_t(k)] == Point3{1, 0, 0}) EXPECT_EQ(c.corner[size_t(k)], (LinearRgb{0, srgb8ToLinear(128), 0}));
+    if (part[0].v[size_t(k)] == Point3{1, 0, 0})
+      EXPECT_EQ(c.corner[size_t(k)], (LinearRgb{0, srgb8ToLinear(128), 0}));
   auto plain = openTriangleStream(drc);
   ASSERT_EQ(plain->next(part, 8), 1u);
   EXPECT_FALSE(plain->colours());
@@ -65,7 +71,8 @@ TEST(DracoReader, AColourAttributeColoursTheTriangles) {
 
 TEST(DracoReader, NotADracoFile) {
   const std::string path = writeFile("garbage.drc", "this is not draco at all");
-  EXPECT_NE(streamError(path).find("garbage.drc: not a Draco file"), std::string::npos) << streamError(path);
+  EXPECT_NE(streamError(path).find("garbage.drc: not a Draco file"), std::string::npos)
+      << streamError(path);
 }
 
 }  // namespace svodag

@@ -32,11 +32,12 @@ int64_t resolveIndex(IndexedMeshParser::Indexing indexing, int64_t written, uint
 // an error, or under skipBad becomes kBad so that the triangles using it are
 // dropped. False when the polygon has too few vertices to make any triangle
 // (only under skipBad).
-bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>& written, uint64_t count,
-                    bool skipBad, std::vector<int64_t>& resolved) {
+bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>& written,
+                    uint64_t count, bool skipBad, std::vector<int64_t>& resolved) {
   if (written.size() < 3) {
     if (skipBad) return false;
-    throwInputError(parser.place() + ": " + std::to_string(written.size()) + " vertices, a face needs 3");
+    throwInputError(parser.place() + ": " + std::to_string(written.size()) +
+                    " vertices, a face needs 3");
   }
   resolved.resize(written.size());
   for (size_t k = 0; k < written.size(); ++k) {
@@ -47,8 +48,8 @@ bool resolvePolygon(const IndexedMeshParser& parser, const std::vector<int64_t>&
 }
 
 // The same for a strip, whose -1 entries are restarts.
-void resolveStrip(const IndexedMeshParser& parser, const std::vector<int64_t>& written, uint64_t count, bool skipBad,
-                  std::vector<int64_t>& resolved) {
+void resolveStrip(const IndexedMeshParser& parser, const std::vector<int64_t>& written,
+                  uint64_t count, bool skipBad, std::vector<int64_t>& resolved) {
   resolved.resize(written.size());
   for (size_t k = 0; k < written.size(); ++k) {
     resolved[k] = written[k] == -1 ? kRestart : resolveIndex(parser.indexing(), written[k], count);
@@ -77,12 +78,14 @@ class FaceTriangles {
     for (int64_t index : resolved)
       if (index == kBad) return;  // under skipBad: the fan, less the triangles of the bad index
     triangulatePolygon(
-        resolved.size(), [&](uint64_t k) -> const Point3& { return vertexAt(static_cast<uint64_t>(resolved[k])); },
+        resolved.size(),
+        [&](uint64_t k) -> const Point3& { return vertexAt(static_cast<uint64_t>(resolved[k])); },
         split_);
     if (split_.tooLarge)
       throwInputError(parser.place() + ": a concave polygon of " + std::to_string(resolved.size()) +
-                      " vertices, too large to triangulate (at most " + std::to_string(kMaxEarClipCorners) +
-                      " vertices, and " + std::to_string(kMaxEarClipWork) + " steps)");
+                      " vertices, too large to triangulate (at most " +
+                      std::to_string(kMaxEarClipCorners) + " vertices, and " +
+                      std::to_string(kMaxEarClipWork) + " steps)");
     nonPlanar_.note(split_.nonPlanar, parser);
     selfIntersecting_.note(split_.selfIntersecting, parser);
   }
@@ -123,9 +126,14 @@ class FaceTriangles {
   void addWarnings(const std::string& path, std::vector<std::string>& out) const {
     std::ostringstream tolerance;
     tolerance << kNonPlanarTolerance;
-    nonPlanar_.report(path, "not planar (a corner is off their plane by more than " + tolerance.str() +
-                                " of their size): each is split as its fan or its ears, which is a guess at the surface", out);
-    selfIntersecting_.report(path, "self-intersecting outlines: triangulated anyway, and may cover area outside them", out);
+    nonPlanar_.report(path,
+                      "not planar (a corner is off their plane by more than " + tolerance.str() +
+                          " of their size): each is split as its fan or its ears, which is a guess "
+                          "at the surface",
+                      out);
+    selfIntersecting_.report(
+        path, "self-intersecting outlines: triangulated anyway, and may cover area outside them",
+        out);
   }
 
  private:
@@ -138,7 +146,8 @@ class FaceTriangles {
         if (r[k] == kRestart) runStart_ = k + 1;
         continue;
       }
-      c = (k - runStart_) % 2 == 0 ? std::array<size_t, 3>{k, k + 1, k + 2} : std::array<size_t, 3>{k + 1, k, k + 2};
+      c = (k - runStart_) % 2 == 0 ? std::array<size_t, 3>{k, k + 1, k + 2}
+                                   : std::array<size_t, 3>{k + 1, k, k + 2};
       const int64_t t0 = r[c[0]], t1 = r[c[1]], t2 = r[c[2]];
       if (t0 >= 0 && (t0 == t1 || t1 == t2 || t0 == t2)) continue;
       return true;
@@ -152,9 +161,11 @@ class FaceTriangles {
     void note(bool doubted, const IndexedMeshParser& parser) {
       if (doubted && count++ == 0) first = parser.place();
     }
-    void report(const std::string& path, const std::string& what, std::vector<std::string>& out) const {
+    void report(const std::string& path, const std::string& what,
+                std::vector<std::string>& out) const {
       if (count > 0)
-        out.push_back(path + ": " + std::to_string(count) + (count == 1 ? " polygon is " : " polygons are ") + what +
+        out.push_back(path + ": " + std::to_string(count) +
+                      (count == 1 ? " polygon is " : " polygons are ") + what +
                       " (the first: " + first + ")");
     }
   };
@@ -169,7 +180,8 @@ class FaceTriangles {
 
 class IndexedTriangleStream final : public TriangleStream {
  public:
-  IndexedTriangleStream(const std::string& path, std::unique_ptr<IndexedMeshParser> parser, const ReadOptions& options)
+  IndexedTriangleStream(const std::string& path, std::unique_ptr<IndexedMeshParser> parser,
+                        const ReadOptions& options)
       : TriangleStream(path),
         parser_(std::move(parser)),
         skipBad_(options.skipBad),
@@ -222,7 +234,9 @@ class IndexedTriangleStream final : public TriangleStream {
   }
 
   uint64_t skippedTriangles() const override { return skipped_; }
-  const std::vector<SurfaceColour>* colours() const override { return colour_ ? &colours_ : nullptr; }
+  const std::vector<SurfaceColour>* colours() const override {
+    return colour_ ? &colours_ : nullptr;
+  }
   std::vector<TextureRef> textures() const override { return parser_->textures(); }
 
   std::vector<std::string> warnings() const override {
@@ -232,12 +246,14 @@ class IndexedTriangleStream final : public TriangleStream {
   }
 
  private:
-  void emit(std::vector<Triangle>& out, const std::array<int64_t, 3>& t, const std::array<size_t, 3>& corners) {
+  void emit(std::vector<Triangle>& out, const std::array<int64_t, 3>& t,
+            const std::array<size_t, 3>& corners) {
     if (t[0] < 0 || t[1] < 0 || t[2] < 0) {
       ++skipped_;
       return;
     }
-    const Triangle triangle{{vertices_[static_cast<uint64_t>(t[0])], vertices_[static_cast<uint64_t>(t[1])],
+    const Triangle triangle{{vertices_[static_cast<uint64_t>(t[0])],
+                             vertices_[static_cast<uint64_t>(t[1])],
                              vertices_[static_cast<uint64_t>(t[2])]}};
     if (skipBad_ && !isFinite(triangle)) {
       ++skipped_;
@@ -248,7 +264,8 @@ class IndexedTriangleStream final : public TriangleStream {
   }
 
   // A face's own colour, else its vertices' (PLY's per-face colour wins).
-  SurfaceColour surfaceOf(const std::array<int64_t, 3>& t, const std::array<size_t, 3>& corners) const {
+  SurfaceColour surfaceOf(const std::array<int64_t, 3>& t,
+                          const std::array<size_t, 3>& corners) const {
     SurfaceColour s;
     if (surface_.coloured) {
       s.coloured = true;
@@ -258,7 +275,8 @@ class IndexedTriangleStream final : public TriangleStream {
         for (int k = 0; k < 3; ++k) s.uv[size_t(k)] = surface_.uv[corners[size_t(k)]];
     } else if (!vertexColours_.empty()) {
       s.coloured = true;
-      for (int k = 0; k < 3; ++k) s.corner[size_t(k)] = vertexColours_[static_cast<uint64_t>(t[size_t(k)])];
+      for (int k = 0; k < 3; ++k)
+        s.corner[size_t(k)] = vertexColours_[static_cast<uint64_t>(t[size_t(k)])];
     }
     return s;
   }
@@ -266,7 +284,7 @@ class IndexedTriangleStream final : public TriangleStream {
   std::unique_ptr<IndexedMeshParser> parser_;
   bool skipBad_;
   bool colour_;
-  std::vector<LinearRgb> vertexColours_;  // one per vertex, when vertices have colour
+  std::vector<LinearRgb> vertexColours_;       // one per vertex, when vertices have colour
   IndexedMeshParser::PolygonSurface surface_;  // of the face being split
   std::vector<SurfaceColour> colours_;         // of the last batch
   VertexStore vertices_;
@@ -285,7 +303,8 @@ std::unique_ptr<TriangleStream> makeIndexedTriangleStream(const std::string& pat
   return std::make_unique<IndexedTriangleStream>(path, std::move(parser), options);
 }
 
-TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path, std::vector<std::string>* warnings) {
+TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path,
+                                std::vector<std::string>* warnings) {
   TriangleMesh mesh;
   mesh.vertices.reserve(parser.vertexCountHint());
   Point3 vertex;
@@ -297,7 +316,8 @@ TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& pa
       case IndexedMeshParser::Item::Vertex:
         if (!isFinite(vertex)) rejectVertex(parser);
         if (mesh.vertices.size() == std::numeric_limits<uint32_t>::max())
-          throwInputError(parser.place() + ": more than 2^32 - 1 vertices (an indexed mesh has 32-bit indices)");
+          throwInputError(parser.place() +
+                          ": more than 2^32 - 1 vertices (an indexed mesh has 32-bit indices)");
         mesh.vertices.push_back(vertex);
         continue;
       case IndexedMeshParser::Item::Polygon:
@@ -316,7 +336,8 @@ TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& pa
         return mesh;
     }
     for (std::array<int64_t, 3> t; face.next(t);)
-      mesh.triangles.push_back({static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]), static_cast<uint32_t>(t[2])});
+      mesh.triangles.push_back(
+          {static_cast<uint32_t>(t[0]), static_cast<uint32_t>(t[1]), static_cast<uint32_t>(t[2])});
   }
 }
 

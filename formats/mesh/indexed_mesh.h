@@ -22,8 +22,8 @@ class IndexedMeshParser {
   enum class Item { Vertex, Polygon, Strip, End };
   // How a polygon's written indices name vertices.
   enum class Indexing {
-    FromZero,        // PLY, OFF
-    FromOneOrBack,   // OBJ: 1 is the first vertex, -1 the latest one
+    FromZero,       // PLY, OFF
+    FromOneOrBack,  // OBJ: 1 is the first vertex, -1 the latest one
   };
 
   virtual ~IndexedMeshParser() = default;
@@ -50,7 +50,9 @@ class IndexedMeshParser {
     int32_t texture = -1;
     std::vector<std::array<float, 2>> uv;
   };
-  virtual void polygonSurface(PolygonSurface& s) const { s.coloured = false, s.texture = -1, s.uv.clear(); }
+  virtual void polygonSurface(PolygonSurface& s) const {
+    s.coloured = false, s.texture = -1, s.uv.clear();
+  }
   virtual std::vector<TextureRef> textures() const { return {}; }
 
   Indexing indexing() const { return indexing_; }
@@ -72,6 +74,7 @@ std::unique_ptr<TriangleStream> makeIndexedTriangleStream(const std::string& pat
 
 // The whole mesh, strictly (any bad vertex or polygon is an error); with
 // `warnings`, the stream's warnings appended there.
-TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path, std::vector<std::string>* warnings);
+TriangleMesh collectIndexedMesh(IndexedMeshParser& parser, const std::string& path,
+                                std::vector<std::string>* warnings);
 
 }  // namespace svodag

@@ -13,11 +13,16 @@ namespace svodag {
 
 TriangleMesh readMesh(const std::string& path, std::vector<std::string>* warnings) {
   switch (meshFormatOf(path)) {
-    case MeshFormat::Ply: return readPly(path, warnings);
-    case MeshFormat::Obj: return readObj(path, warnings);
-    case MeshFormat::Stl: return readStl(path, warnings);
-    case MeshFormat::Off: return readOff(path, warnings);
-    case MeshFormat::Draco: return readDraco(path);
+    case MeshFormat::Ply:
+      return readPly(path, warnings);
+    case MeshFormat::Obj:
+      return readObj(path, warnings);
+    case MeshFormat::Stl:
+      return readStl(path, warnings);
+    case MeshFormat::Off:
+      return readOff(path, warnings);
+    case MeshFormat::Draco:
+      return readDraco(path);
     case MeshFormat::Gltf: {
       // Three vertices of its own per triangle, as STL's.
       auto stream = openTriangleStream(path);
@@ -39,20 +44,26 @@ TriangleMesh readMesh(const std::string& path, std::vector<std::string>* warning
 
 void writeBinaryPly(const TriangleMesh& mesh, const std::string& path) {
   AtomicFileWriter out(path);
-  const std::string header = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(mesh.vertices.size()) +
-                             "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
-                             std::to_string(mesh.triangles.size()) + "\nproperty list uchar uint vertex_indices\nend_header\n";
+  const std::string header =
+      "ply\nformat binary_little_endian 1.0\nelement vertex " +
+      std::to_string(mesh.vertices.size()) +
+      "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
+      std::to_string(mesh.triangles.size()) +
+      "\nproperty list uchar uint vertex_indices\nend_header\n";
   out.write(header.data(), header.size());
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     const Point3& v = mesh.vertices[i];
     const float f[3] = {float(v[0]), float(v[1]), float(v[2])};
-    // A finite coordinate past float's range would be written as infinity, which no reader takes back.
+    // A finite coordinate past float's range would be written as infinity, which no reader takes
+    // back.
     for (int a = 0; a < 3; ++a)
       if (std::isinf(f[a]) && std::isfinite(v[a])) {
         std::ostringstream value;
         value << v[a];
-        throw Error(ErrorKind::Input, path + ": vertex " + std::to_string(i) + ": coordinate " + value.str() +
-                                          " is past the range of float32 (about 3.4e38), which binary PLY is written in");
+        throw Error(
+            ErrorKind::Input,
+            path + ": vertex " + std::to_string(i) + ": coordinate " + value.str() +
+                " is past the range of float32 (about 3.4e38), which binary PLY is written in");
       }
     out.write(f, sizeof f);
   }

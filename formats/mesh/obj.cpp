@@ -28,7 +28,8 @@ class ObjParser final : public IndexedMeshParser {
         colour_(colour),
         path_(source.path),
         file_(source),
-        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(), /*joinContinuations=*/true) {}
+        lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(),
+               /*joinContinuations=*/true) {}
 
   std::string place() const override {
     return where() + (lastWasFace_ ? ": face " + std::to_string(faceIndex_ - 1)
@@ -55,9 +56,12 @@ class ObjParser final : public IndexedMeshParser {
         return Item::Polygon;
       }
       if (!colour_) continue;
-      if (keyword == "vt") readTexCoord(p, end);
-      else if (keyword == "mtllib") readLibraries(p, end);
-      else if (keyword == "usemtl") useMaterial(p, end);
+      if (keyword == "vt")
+        readTexCoord(p, end);
+      else if (keyword == "mtllib")
+        readLibraries(p, end);
+      else if (keyword == "usemtl")
+        useMaterial(p, end);
     }
     file_.throwIfChanged();  // grown or rewritten while read: what was read is not the file
     return Item::End;
@@ -65,7 +69,9 @@ class ObjParser final : public IndexedMeshParser {
 
  private:
   std::string where() const { return path_ + ":" + std::to_string(lines_.lineNumber()); }
-  [[noreturn]] void fail(const std::string& fault) const { throwInputError(where() + ": " + fault); }
+  [[noreturn]] void fail(const std::string& fault) const {
+    throwInputError(where() + ": " + fault);
+  }
 
   void readVertex(const char* p, const char* end, Point3& vertex) {
     for (double& c : vertex) {
@@ -83,7 +89,8 @@ class ObjParser final : public IndexedMeshParser {
       int64_t index = 0;
       // The position index, before any '/'; the texture coordinate's after it.
       if (!text::parseInt(p, end, index) || (p < end && *p != '/' && !text::isSpace(*p)))
-        fail("face " + std::to_string(faceIndex_) + ": " + text::quoteWord(corner, end) + " is not a vertex index");
+        fail("face " + std::to_string(faceIndex_) + ": " + text::quoteWord(corner, end) +
+             " is not a vertex index");
       polygon.push_back(index);
       if (textured) surface_.uv.push_back(cornerTexCoord(p, end, corner));
       p = text::wordEnd(p, end);
@@ -93,18 +100,20 @@ class ObjParser final : public IndexedMeshParser {
     surface_.texture = textured ? material_->texture : -1;
   }
 
-  // The texture coordinate that the corner at `corner` names after its '/' (p is past the vertex index).
+  // The texture coordinate that the corner at `corner` names after its '/' (p is past the vertex
+  // index).
   std::array<float, 2> cornerTexCoord(const char* p, const char* end, const char* corner) {
     int64_t written = 0;
-    const std::string what = "face " + std::to_string(faceIndex_) + ": corner " + text::quoteWord(corner, end);
+    const std::string what =
+        "face " + std::to_string(faceIndex_) + ": corner " + text::quoteWord(corner, end);
     if (p >= end || *p != '/' || !(++p, text::parseInt(p, end, written)))
-      fail(what + " has no texture coordinate, and its material '" + materialName_ + "' has a texture (" +
-           textures_[size_t(material_->texture)].place + ")");
+      fail(what + " has no texture coordinate, and its material '" + materialName_ +
+           "' has a texture (" + textures_[size_t(material_->texture)].place + ")");
     const int64_t count = int64_t(texCoords_.size());
     const int64_t index = written > 0 ? written - 1 : written < 0 ? count + written : -1;
     if (index < 0 || index >= count)
-      fail(what + ": texture coordinate index " + std::to_string(written) + " out of range (" + std::to_string(count) +
-           " texture coordinates)");
+      fail(what + ": texture coordinate index " + std::to_string(written) + " out of range (" +
+           std::to_string(count) + " texture coordinates)");
     return texCoords_[size_t(index)];
   }
 
@@ -122,17 +131,20 @@ class ObjParser final : public IndexedMeshParser {
 
   void readLibraries(const char* p, const char* end) {
     const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
-    for (std::string_view name = text::nextWord(p, end); !name.empty(); name = text::nextWord(p, end)) {
+    for (std::string_view name = text::nextWord(p, end); !name.empty();
+         name = text::nextWord(p, end)) {
       const std::string library = (folder / std::string(name)).string();
       // OBJ files often travel without their MTL: the shape is still read, uncoloured.
       if (::access(library.c_str(), R_OK) != 0) {
-        warn(where() + ": material library " + library + ": " + std::strerror(errno) + "; its materials are uncoloured");
+        warn(where() + ": material library " + library + ": " + std::strerror(errno) +
+             "; its materials are uncoloured");
         continue;
       }
       readMtl(library, materials_, textures_);
     }
     material_ = nullptr;  // a library read again may have moved its materials
-    if (auto found = materials_.find(materialName_); found != materials_.end()) material_ = &found->second;
+    if (auto found = materials_.find(materialName_); found != materials_.end())
+      material_ = &found->second;
   }
 
   void useMaterial(const char* p, const char* end) {
@@ -140,8 +152,9 @@ class ObjParser final : public IndexedMeshParser {
     const auto found = materials_.find(materialName_);
     material_ = found == materials_.end() ? nullptr : &found->second;
     if (!material_ && unknownMaterials_++ == 0)
-      warn(where() + ": usemtl '" + materialName_ + "': no such material in the libraries read before it; its faces are "
-                     "uncoloured (the first such usemtl)");
+      warn(where() + ": usemtl '" + materialName_ +
+           "': no such material in the libraries read before it; its faces are "
+           "uncoloured (the first such usemtl)");
   }
 
  public:
@@ -157,7 +170,7 @@ class ObjParser final : public IndexedMeshParser {
   std::string materialName_;
   const MtlMaterial* material_ = nullptr;  // of the latest usemtl
   uint64_t unknownMaterials_ = 0;
-  PolygonSurface surface_;                 // of the face read last
+  PolygonSurface surface_;  // of the face read last
 
   std::string path_;
   MappedFile file_;
@@ -168,8 +181,10 @@ class ObjParser final : public IndexedMeshParser {
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source, const ReadOptions& options) {
-  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour), options);
+std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source,
+                                              const ReadOptions& options) {
+  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour),
+                                   options);
 }
 
 TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings) {

@@ -26,10 +26,12 @@ enum class PlyType { Int8, UInt8, Int16, UInt16, Int32, UInt32, Float32, Float64
 
 bool parsePlyType(std::string_view name, PlyType& type) {
   static const std::pair<std::string_view, PlyType> names[] = {
-      {"char", PlyType::Int8},     {"int8", PlyType::Int8},       {"uchar", PlyType::UInt8},   {"uint8", PlyType::UInt8},
-      {"short", PlyType::Int16},   {"int16", PlyType::Int16},     {"ushort", PlyType::UInt16}, {"uint16", PlyType::UInt16},
-      {"int", PlyType::Int32},     {"int32", PlyType::Int32},     {"uint", PlyType::UInt32},   {"uint32", PlyType::UInt32},
-      {"float", PlyType::Float32}, {"float32", PlyType::Float32}, {"double", PlyType::Float64}, {"float64", PlyType::Float64}};
+      {"char", PlyType::Int8},      {"int8", PlyType::Int8},       {"uchar", PlyType::UInt8},
+      {"uint8", PlyType::UInt8},    {"short", PlyType::Int16},     {"int16", PlyType::Int16},
+      {"ushort", PlyType::UInt16},  {"uint16", PlyType::UInt16},   {"int", PlyType::Int32},
+      {"int32", PlyType::Int32},    {"uint", PlyType::UInt32},     {"uint32", PlyType::UInt32},
+      {"float", PlyType::Float32},  {"float32", PlyType::Float32}, {"double", PlyType::Float64},
+      {"float64", PlyType::Float64}};
   for (const auto& [n, t] : names)
     if (name == n) {
       type = t;
@@ -40,10 +42,18 @@ bool parsePlyType(std::string_view name, PlyType& type) {
 
 uint64_t plyTypeSize(PlyType t) {
   switch (t) {
-    case PlyType::Int8: case PlyType::UInt8: return 1;
-    case PlyType::Int16: case PlyType::UInt16: return 2;
-    case PlyType::Int32: case PlyType::UInt32: case PlyType::Float32: return 4;
-    case PlyType::Float64: return 8;
+    case PlyType::Int8:
+    case PlyType::UInt8:
+      return 1;
+    case PlyType::Int16:
+    case PlyType::UInt16:
+      return 2;
+    case PlyType::Int32:
+    case PlyType::UInt32:
+    case PlyType::Float32:
+      return 4;
+    case PlyType::Float64:
+      return 8;
   }
   return 0;
 }
@@ -72,7 +82,8 @@ T loadScalar(const char* p, bool swap) {
     std::memcpy(&v, p, 1);
     return v;
   } else {
-    using Bits = std::conditional_t<sizeof(T) == 2, uint16_t, std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>;
+    using Bits = std::conditional_t<sizeof(T) == 2, uint16_t,
+                                    std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>;
     Bits bits;
     std::memcpy(&bits, p, sizeof bits);
     if (swap) {
@@ -86,14 +97,22 @@ T loadScalar(const char* p, bool swap) {
 
 double loadAsDouble(PlyType t, const char* p, bool swap) {
   switch (t) {
-    case PlyType::Int8: return loadScalar<int8_t>(p, swap);
-    case PlyType::UInt8: return loadScalar<uint8_t>(p, swap);
-    case PlyType::Int16: return loadScalar<int16_t>(p, swap);
-    case PlyType::UInt16: return loadScalar<uint16_t>(p, swap);
-    case PlyType::Int32: return loadScalar<int32_t>(p, swap);
-    case PlyType::UInt32: return loadScalar<uint32_t>(p, swap);
-    case PlyType::Float32: return loadScalar<float>(p, swap);
-    case PlyType::Float64: return loadScalar<double>(p, swap);
+    case PlyType::Int8:
+      return loadScalar<int8_t>(p, swap);
+    case PlyType::UInt8:
+      return loadScalar<uint8_t>(p, swap);
+    case PlyType::Int16:
+      return loadScalar<int16_t>(p, swap);
+    case PlyType::UInt16:
+      return loadScalar<uint16_t>(p, swap);
+    case PlyType::Int32:
+      return loadScalar<int32_t>(p, swap);
+    case PlyType::UInt32:
+      return loadScalar<uint32_t>(p, swap);
+    case PlyType::Float32:
+      return loadScalar<float>(p, swap);
+    case PlyType::Float64:
+      return loadScalar<double>(p, swap);
   }
   return 0;
 }
@@ -101,13 +120,27 @@ double loadAsDouble(PlyType t, const char* p, bool swap) {
 // A list length or index; float-typed ones must hold a whole number.
 bool loadAsInteger(PlyType t, const char* p, bool swap, int64_t& value) {
   switch (t) {
-    case PlyType::Int8: value = loadScalar<int8_t>(p, swap); return true;
-    case PlyType::UInt8: value = loadScalar<uint8_t>(p, swap); return true;
-    case PlyType::Int16: value = loadScalar<int16_t>(p, swap); return true;
-    case PlyType::UInt16: value = loadScalar<uint16_t>(p, swap); return true;
-    case PlyType::Int32: value = loadScalar<int32_t>(p, swap); return true;
-    case PlyType::UInt32: value = loadScalar<uint32_t>(p, swap); return true;
-    case PlyType::Float32: case PlyType::Float64: break;
+    case PlyType::Int8:
+      value = loadScalar<int8_t>(p, swap);
+      return true;
+    case PlyType::UInt8:
+      value = loadScalar<uint8_t>(p, swap);
+      return true;
+    case PlyType::Int16:
+      value = loadScalar<int16_t>(p, swap);
+      return true;
+    case PlyType::UInt16:
+      value = loadScalar<uint16_t>(p, swap);
+      return true;
+    case PlyType::Int32:
+      value = loadScalar<int32_t>(p, swap);
+      return true;
+    case PlyType::UInt32:
+      value = loadScalar<uint32_t>(p, swap);
+      return true;
+    case PlyType::Float32:
+    case PlyType::Float64:
+      break;
   }
   const double d = loadAsDouble(t, p, swap);
   if (!(std::trunc(d) == d && std::fabs(d) < 9e15)) return false;
@@ -141,12 +174,14 @@ class PlyParser final : public IndexedMeshParser {
   uint64_t vertexCountHint() const override {
     if (vertexElement_ < 0) return 0;
     // A corrupt count must not size the store: every vertex takes 3 bytes or more.
-    return std::min(elements_[size_t(vertexElement_)].count, static_cast<uint64_t>(file_.end() - body_) / 3);
+    return std::min(elements_[size_t(vertexElement_)].count,
+                    static_cast<uint64_t>(file_.end() - body_) / 3);
   }
 
   std::string place() const override {
     if (current_ >= elements_.size()) return path_;
-    return path_ + ": " + elements_[current_].name + " " + std::to_string(record_ - 1) + midLineNote();
+    return path_ + ": " + elements_[current_].name + " " + std::to_string(record_ - 1) +
+           midLineNote();
   }
 
   Item next(Point3& vertex, std::vector<int64_t>& polygon) override {
@@ -187,10 +222,13 @@ class PlyParser final : public IndexedMeshParser {
     checkedEnd_ = true;
     const char* rest = text::skipSpace(p_, file_.end());
     if (rest == file_.end()) return;
-    const std::string last = elements_.empty() ? "no elements" : "the last element, '" + elements_.back().name + "', has " +
-                                                                     std::to_string(elements_.back().count) + " records";
-    throwInputError(path_ + ": trailing data at byte " + std::to_string(file_.offsetOf(rest)) + ": " +
-                    std::to_string(file_.end() - rest) + " bytes after the records the header declares (" + last +
+    const std::string last = elements_.empty()
+                                 ? "no elements"
+                                 : "the last element, '" + elements_.back().name + "', has " +
+                                       std::to_string(elements_.back().count) + " records";
+    throwInputError(path_ + ": trailing data at byte " + std::to_string(file_.offsetOf(rest)) +
+                    ": " + std::to_string(file_.end() - rest) +
+                    " bytes after the records the header declares (" + last +
                     "): is a count too small?");
   }
 
@@ -202,7 +240,8 @@ class PlyParser final : public IndexedMeshParser {
     // The header's line end decides what ends "end_header": after a lone CR,
     // a '\n' is the first byte of a binary body.
     const char* firstEnd = line.data() + line.size();
-    const bool loneCr = firstEnd < file_.end() && *firstEnd == '\r' && (firstEnd + 1 == file_.end() || firstEnd[1] != '\n');
+    const bool loneCr = firstEnd < file_.end() && *firstEnd == '\r' &&
+                        (firstEnd + 1 == file_.end() || firstEnd[1] != '\n');
     bool sawFormat = false;
     for (;;) {
       if (!lines.next(line)) headerError(lines.lineNumber(), "the header has no end_header line");
@@ -212,20 +251,27 @@ class PlyParser final : public IndexedMeshParser {
       const std::string_view keyword = words[0];
       if (keyword == "end_header") {
         const char* t = line.data() + line.size();
-        body_ = t == file_.end() ? t : *t == '\r' && !loneCr && t + 1 < file_.end() && t[1] == '\n' ? t + 2 : t + 1;
+        body_ = t == file_.end()                                               ? t
+                : *t == '\r' && !loneCr && t + 1 < file_.end() && t[1] == '\n' ? t + 2
+                                                                               : t + 1;
         break;
       }
       if (keyword == "comment" || keyword == "obj_info") continue;
       if (keyword == "format") {
         const std::string_view format = words.size() > 1 ? words[1] : "";
-        if (format == "ascii") encoding_ = PlyEncoding::Ascii;
-        else if (format == "binary_little_endian") encoding_ = PlyEncoding::BinaryLittle;
-        else if (format == "binary_big_endian") encoding_ = PlyEncoding::BinaryBig;
-        else headerError(at, "unknown format '" + std::string(format) + "'");
+        if (format == "ascii")
+          encoding_ = PlyEncoding::Ascii;
+        else if (format == "binary_little_endian")
+          encoding_ = PlyEncoding::BinaryLittle;
+        else if (format == "binary_big_endian")
+          encoding_ = PlyEncoding::BinaryBig;
+        else
+          headerError(at, "unknown format '" + std::string(format) + "'");
         sawFormat = true;
       } else if (keyword == "element") {
         PlyElement e;
-        if (words.size() != 3 || !parseCount(words[2], e.count)) headerError(at, "expected 'element NAME COUNT'");
+        if (words.size() != 3 || !parseCount(words[2], e.count))
+          headerError(at, "expected 'element NAME COUNT'");
         e.name = words[1];
         e.headerLine = at;
         elements_.push_back(std::move(e));
@@ -236,23 +282,28 @@ class PlyParser final : public IndexedMeshParser {
           p.isList = true;
           p.name = words[4];
           if (!parsePlyType(words[2], p.countType) || !parsePlyType(words[3], p.type))
-            headerError(at, "unknown list types '" + std::string(words[2]) + " " + std::string(words[3]) + "'");
+            headerError(at, "unknown list types '" + std::string(words[2]) + " " +
+                                std::string(words[3]) + "'");
         } else if (words.size() == 3 && words[1] != "list") {
           p.name = words[2];
-          if (!parsePlyType(words[1], p.type)) headerError(at, "unknown property type '" + std::string(words[1]) + "'");
+          if (!parsePlyType(words[1], p.type))
+            headerError(at, "unknown property type '" + std::string(words[1]) + "'");
         } else {
-          headerError(at, "expected 'property TYPE NAME' or 'property list COUNT_TYPE ITEM_TYPE NAME'");
+          headerError(at,
+                      "expected 'property TYPE NAME' or 'property list COUNT_TYPE ITEM_TYPE NAME'");
         }
         elements_.back().properties.push_back(std::move(p));
       } else if (!keyword.empty()) {
-        // Free text where a comment belongs (Blender 2.47 writes "Created by ..."): it declares nothing.
-        warn(path_ + ":" + std::to_string(at) + ": " + text::quoteWord(keyword.data(), line.data() + line.size()) +
+        // Free text where a comment belongs (Blender 2.47 writes "Created by ..."): it declares
+        // nothing.
+        warn(path_ + ":" + std::to_string(at) + ": " +
+             text::quoteWord(keyword.data(), line.data() + line.size()) +
              " is not a PLY header keyword; the line is taken as a comment");
       }
     }
     if (!sawFormat) throwInputError(path_ + ": the header has no format line");
-    swap_ = encoding_ != PlyEncoding::Ascii &&
-            (encoding_ == PlyEncoding::BinaryLittle) != (std::endian::native == std::endian::little);
+    swap_ = encoding_ != PlyEncoding::Ascii && (encoding_ == PlyEncoding::BinaryLittle) !=
+                                                   (std::endian::native == std::endian::little);
     for (PlyElement& e : elements_) {
       // Its records would take no bytes: nothing bounds the count by the file
       // size, and reading (or skipping) them one by one would never end.
@@ -277,8 +328,9 @@ class PlyParser final : public IndexedMeshParser {
     for (size_t i = 0; i < elements_.size(); ++i) {
       if (elements_[i].name != name) continue;
       if (found >= 0)
-        headerError(elements_[i].headerLine, "a second '" + std::string(name) + "' element (the first is on line " +
-                                                 std::to_string(elements_[size_t(found)].headerLine) + ")");
+        headerError(elements_[i].headerLine,
+                    "a second '" + std::string(name) + "' element (the first is on line " +
+                        std::to_string(elements_[size_t(found)].headerLine) + ")");
       found = int(i);
     }
     return found;
@@ -290,16 +342,20 @@ class PlyParser final : public IndexedMeshParser {
     // Triangle strips where a file has no faces (older exporters, the Stanford scans' tools).
     if (const int strips = uniqueElement("tristrips"); strips >= 0) {
       if (faceElement_ >= 0)
-        headerError(elements_[size_t(strips)].headerLine, "a 'tristrips' element besides the 'face' element on line " +
-                                                              std::to_string(elements_[size_t(faceElement_)].headerLine) +
-                                                              ": only one of them can be read");
+        headerError(elements_[size_t(strips)].headerLine,
+                    "a 'tristrips' element besides the 'face' element on line " +
+                        std::to_string(elements_[size_t(faceElement_)].headerLine) +
+                        ": only one of them can be read");
       faceElement_ = strips;
       faceIsStrip_ = true;
     }
-    if (faceElement_ >= 0 && vertexElement_ < 0) throwInputError(path_ + ": a face element but no vertex element");
+    if (faceElement_ >= 0 && vertexElement_ < 0)
+      throwInputError(path_ + ": a face element but no vertex element");
     if (faceElement_ >= 0 && faceElement_ < vertexElement_)
-      throwInputError(path_ + ": the face element comes before the vertex element; this reader streams the faces, "
-                              "so they must follow the vertices they index");
+      throwInputError(
+          path_ +
+          ": the face element comes before the vertex element; this reader streams the faces, "
+          "so they must follow the vertices they index");
     if (vertexElement_ >= 0) {
       const PlyElement& v = elements_[size_t(vertexElement_)];
       uint64_t offset = 0;
@@ -320,11 +376,13 @@ class PlyParser final : public IndexedMeshParser {
     if (faceElement_ >= 0) {
       const PlyElement& f = elements_[size_t(faceElement_)];
       for (size_t k = 0; k < f.properties.size(); ++k)
-        if (f.properties[k].isList && (f.properties[k].name == "vertex_indices" || f.properties[k].name == "vertex_index")) {
+        if (f.properties[k].isList &&
+            (f.properties[k].name == "vertex_indices" || f.properties[k].name == "vertex_index")) {
           if (indexProperty_ >= 0) duplicateProperty(f, "vertex_indices' or 'vertex_index");
           indexProperty_ = int(k);
         }
-      if (indexProperty_ < 0) throwInputError(path_ + ": the face element has no vertex_indices list");
+      if (indexProperty_ < 0)
+        throwInputError(path_ + ": the face element has no vertex_indices list");
       findColour(f, faceColour_);
     }
   }
@@ -342,16 +400,18 @@ class PlyParser final : public IndexedMeshParser {
   // an odd type) leave the element uncoloured, with a warning: the shape
   // still reads as it did before colour.
   void findColour(const PlyElement& e, ColourProperties& colour) {
-    static const char* const names[3][2] = {{"red", "diffuse_red"}, {"green", "diffuse_green"}, {"blue", "diffuse_blue"}};
+    static const char* const names[3][2] = {
+        {"red", "diffuse_red"}, {"green", "diffuse_green"}, {"blue", "diffuse_blue"}};
     uint64_t offset = 0;
     std::string fault;
     for (size_t k = 0; k < e.properties.size(); ++k) {
       const PlyProperty& p = e.properties[k];
       for (int c = 0; c < 3; ++c)
         if (p.name == names[c][0] || p.name == names[c][1]) {
-          if (p.isList) fault = "colour property '" + p.name + "' is a list";
-          else if (p.type != PlyType::UInt8 && p.type != PlyType::UInt16 && p.type != PlyType::Float32 &&
-                   p.type != PlyType::Float64)
+          if (p.isList)
+            fault = "colour property '" + p.name + "' is a list";
+          else if (p.type != PlyType::UInt8 && p.type != PlyType::UInt16 &&
+                   p.type != PlyType::Float32 && p.type != PlyType::Float64)
             fault = "colour property '" + p.name + "' is neither uchar, ushort, float nor double";
           if (colour.property[c] >= 0) duplicateProperty(e, p.name);
           colour.property[c] = int(k);
@@ -359,10 +419,12 @@ class PlyParser final : public IndexedMeshParser {
         }
       offset += p.isList ? 0 : plyTypeSize(p.type);
     }
-    const int found = (colour.property[0] >= 0) + (colour.property[1] >= 0) + (colour.property[2] >= 0);
+    const int found =
+        (colour.property[0] >= 0) + (colour.property[1] >= 0) + (colour.property[2] >= 0);
     if (found != 0 && found != 3) fault = "some of red, green and blue but not all three";
     if (fault.empty()) return;
-    warn(path_ + ":" + std::to_string(e.headerLine) + ": element '" + e.name + "': " + fault + "; read without colour");
+    warn(path_ + ":" + std::to_string(e.headerLine) + ": element '" + e.name + "': " + fault +
+         "; read without colour");
     colour = ColourProperties{};
   }
 
@@ -394,16 +456,17 @@ class PlyParser final : public IndexedMeshParser {
  public:
   bool readsColour() const override { return vertexColour_.present() || faceColour_.present(); }
   bool vertexColour(LinearRgb& colour) const override {
-    return vertexElement_ >= 0 && linearColour(elements_[size_t(vertexElement_)], vertexColour_, colour);
+    return vertexElement_ >= 0 &&
+           linearColour(elements_[size_t(vertexElement_)], vertexColour_, colour);
   }
   void polygonSurface(PolygonSurface& s) const override {
     s.texture = -1;
     s.uv.clear();
-    s.coloured = faceElement_ >= 0 && linearColour(elements_[size_t(faceElement_)], faceColour_, s.colour);
+    s.coloured =
+        faceElement_ >= 0 && linearColour(elements_[size_t(faceElement_)], faceColour_, s.colour);
   }
 
  private:
-
   // Which of two would be meant cannot be told.
   [[noreturn]] void duplicateProperty(const PlyElement& e, const std::string& name) const {
     headerError(e.headerLine, "element '" + e.name + "' has more than one property '" + name + "'");
@@ -417,8 +480,9 @@ class PlyParser final : public IndexedMeshParser {
   }
 
   [[noreturn]] void truncated(const PlyElement& e, const char* recordStart, uint64_t needs) const {
-    throwInputError(path_ + ": truncated at byte " + std::to_string(file_.offsetOf(recordStart)) + ": " + e.name + " " +
-                    std::to_string(record_) + " needs " + std::to_string(needs) + " bytes" + declared(e));
+    throwInputError(path_ + ": truncated at byte " + std::to_string(file_.offsetOf(recordStart)) +
+                    ": " + e.name + " " + std::to_string(record_) + " needs " +
+                    std::to_string(needs) + " bytes" + declared(e));
   }
 
   // Makes sure `bytes` more of the record that began at `recordStart` are there.
@@ -430,8 +494,9 @@ class PlyParser final : public IndexedMeshParser {
   int64_t binaryInteger(const PlyElement& e, PlyType type) {
     int64_t value = 0;
     if (!loadAsInteger(type, p_, swap_, value))
-      throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": a list length or index " +
-                      std::to_string(loadAsDouble(type, p_, swap_)) + " that is not a whole number");
+      throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) +
+                      ": a list length or index " + std::to_string(loadAsDouble(type, p_, swap_)) +
+                      " that is not a whole number");
     p_ += plyTypeSize(type);
     return value;
   }
@@ -440,10 +505,13 @@ class PlyParser final : public IndexedMeshParser {
   uint64_t binaryListLength(const PlyElement& e, const PlyProperty& p, const char* recordStart) {
     need(e, recordStart, plyTypeSize(p.countType));
     const int64_t n = binaryInteger(e, p.countType);
-    if (n < 0) throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": list length " + std::to_string(n));
+    if (n < 0)
+      throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": list length " +
+                      std::to_string(n));
     const uint64_t itemBytes = plyTypeSize(p.type);
     if (static_cast<uint64_t>(n) > static_cast<uint64_t>(file_.end() - p_) / itemBytes)
-      truncated(e, recordStart, static_cast<uint64_t>(p_ - recordStart) + static_cast<uint64_t>(n) * itemBytes);
+      truncated(e, recordStart,
+                static_cast<uint64_t>(p_ - recordStart) + static_cast<uint64_t>(n) * itemBytes);
     return static_cast<uint64_t>(n);
   }
 
@@ -456,7 +524,8 @@ class PlyParser final : public IndexedMeshParser {
     if (e.fixedBytes > 0) {
       need(e, record, e.fixedBytes);
       for (int a = 0; a < 3; ++a)
-        vertex[a] = loadAsDouble(e.properties[size_t(axisProperty_[a])].type, record + axisOffset_[a], swap_);
+        vertex[a] = loadAsDouble(e.properties[size_t(axisProperty_[a])].type,
+                                 record + axisOffset_[a], swap_);
       if (vertexColour_.present()) {
         for (int c = 0; c < 3; ++c)
           vertexColour_.raw[c] = loadAsDouble(e.properties[size_t(vertexColour_.property[c])].type,
@@ -560,7 +629,8 @@ class PlyParser final : public IndexedMeshParser {
   }
 
   [[noreturn]] void asciiError(const PlyElement& e, const std::string& fault) const {
-    throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + midLineNote() + ": " + fault);
+    throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + midLineNote() + ": " +
+                    fault);
   }
 
   const char* asciiWord(const PlyElement& e) {
@@ -574,18 +644,21 @@ class PlyParser final : public IndexedMeshParser {
   double asciiNumber(const PlyElement& e) {
     const char* word = asciiWord(e);
     double value = 0;
-    if (!text::parseDouble(p_, file_.end(), value)) asciiError(e, text::quoteWord(word, file_.end()) + " is not a number");
+    if (!text::parseDouble(p_, file_.end(), value))
+      asciiError(e, text::quoteWord(word, file_.end()) + " is not a number");
     return value;
   }
 
   int64_t asciiInteger(const PlyElement& e) {
     const char* word = asciiWord(e);
     int64_t value = 0;
-    if (text::parseInt(p_, file_.end(), value) && (p_ == file_.end() || text::isSpace(*p_))) return value;
+    if (text::parseInt(p_, file_.end(), value) && (p_ == file_.end() || text::isSpace(*p_)))
+      return value;
     p_ = word;
     double d = 0;
     // Some writers print float-typed indices as "3.0".
-    if (text::parseDouble(p_, file_.end(), d) && std::trunc(d) == d && std::fabs(d) < 9e15) return static_cast<int64_t>(d);
+    if (text::parseDouble(p_, file_.end(), d) && std::trunc(d) == d && std::fabs(d) < 9e15)
+      return static_cast<int64_t>(d);
     p_ = word;
     asciiError(e, text::quoteWord(word, file_.end()) + " is not a whole number");
   }
@@ -608,10 +681,14 @@ class PlyParser final : public IndexedMeshParser {
       int axis = -1;
       for (int a = 0; a < 3; ++a)
         if (int(k) == axisProperty_[a]) axis = a;
-      const bool isColour = std::count(vertexColour_.property, vertexColour_.property + 3, int(k)) > 0;
-      if (axis >= 0) vertex[axis] = asciiNumber(e);
-      else if (isColour) noteColour(vertexColour_, k, asciiNumber(e));
-      else asciiSkipWord(e);
+      const bool isColour =
+          std::count(vertexColour_.property, vertexColour_.property + 3, int(k)) > 0;
+      if (axis >= 0)
+        vertex[axis] = asciiNumber(e);
+      else if (isColour)
+        noteColour(vertexColour_, k, asciiNumber(e));
+      else
+        asciiSkipWord(e);
     }
     checkColour(e, vertexColour_);
   }
@@ -620,8 +697,10 @@ class PlyParser final : public IndexedMeshParser {
     for (size_t k = 0; k < e.properties.size(); ++k) {
       const PlyProperty& p = e.properties[k];
       if (!p.isList) {
-        if (std::count(faceColour_.property, faceColour_.property + 3, int(k)) > 0) noteColour(faceColour_, k, asciiNumber(e));
-        else asciiSkipWord(e);
+        if (std::count(faceColour_.property, faceColour_.property + 3, int(k)) > 0)
+          noteColour(faceColour_, k, asciiNumber(e));
+        else
+          asciiSkipWord(e);
       } else if (int(k) != indexProperty_) {
         for (uint64_t n = asciiListLength(e); n > 0; --n) asciiSkipWord(e);
       } else {
@@ -648,13 +727,14 @@ class PlyParser final : public IndexedMeshParser {
   ColourProperties vertexColour_, faceColour_;
   const char* p_ = nullptr;
   const char* recordStart_ = nullptr;  // of the ASCII vertex or face being read
-  size_t current_ = 0;   // element being read
-  uint64_t record_ = 0;  // record of it being read
+  size_t current_ = 0;                 // element being read
+  uint64_t record_ = 0;                // record of it being read
 };
 
 }  // namespace
 
-std::unique_ptr<TriangleStream> openPlyStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openPlyStream(const MeshSource& source,
+                                              const ReadOptions& options) {
   return makeIndexedTriangleStream(source.path, std::make_unique<PlyParser>(source), options);
 }
 

@@ -12,14 +12,16 @@ namespace svodag {
 
 void throwInputError(const std::string& message) {
   // A parse that read zero pages where the file was cut short: the change is the fault.
-  if (std::string changed = takeChangedFileOnThisThread(); !changed.empty()) throw Error(ErrorKind::Io, changed);
+  if (std::string changed = takeChangedFileOnThisThread(); !changed.empty())
+    throw Error(ErrorKind::Io, changed);
   throw Error(ErrorKind::Input, message);
 }
 
 MeshFormat meshFormatOf(const std::string& path) {
   const auto dot = path.find_last_of("./");
   std::string ext = dot == std::string::npos || path[dot] == '/' ? "" : path.substr(dot + 1);
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
   if (ext == "ply") return MeshFormat::Ply;
   if (ext == "obj") return MeshFormat::Obj;
   if (ext == "stl") return MeshFormat::Stl;
@@ -27,23 +29,31 @@ MeshFormat meshFormatOf(const std::string& path) {
   if (ext == "drc") return MeshFormat::Draco;
   if (ext == "gltf" || ext == "glb") return MeshFormat::Gltf;
   const std::string format = ext.empty() ? ", no file extension" : " '." + ext + "'";
-  throw Error(ErrorKind::Usage, path + ": unknown mesh format" + format + " (supported: .ply, .obj, .stl, .off, .drc, .gltf, .glb)");
+  throw Error(ErrorKind::Usage, path + ": unknown mesh format" + format +
+                                    " (supported: .ply, .obj, .stl, .off, .drc, .gltf, .glb)");
 }
 
-std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path,
+                                                   const ReadOptions& options) {
   return openMeshStream(MeshSource{path, std::nullopt}, options);
 }
 
-std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file,
+                                                   const ReadOptions& options) {
   return openMeshStream(MeshSource{file.path(), std::nullopt, file.fd()}, options);
 }
 
-std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source, const ReadOptions& options) {
+std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source,
+                                               const ReadOptions& options) {
   switch (meshFormatOf(source.path)) {
-    case MeshFormat::Ply: return openPlyStream(source, options);
-    case MeshFormat::Obj: return openObjStream(source, options);
-    case MeshFormat::Stl: return openStlStream(source, options);
-    case MeshFormat::Off: return openOffStream(source, options);
+    case MeshFormat::Ply:
+      return openPlyStream(source, options);
+    case MeshFormat::Obj:
+      return openObjStream(source, options);
+    case MeshFormat::Stl:
+      return openStlStream(source, options);
+    case MeshFormat::Off:
+      return openOffStream(source, options);
     case MeshFormat::Draco:
 #ifdef SVODAG_NO_DRACO
       // Only the fuzz build (tests/fuzz/CMakeLists.txt), which leaves libdraco out.

@@ -65,9 +65,11 @@ class TriangleStream {
 };
 
 // Opens a mesh by its extension: .ply, .obj, .stl, .off, .drc.
-std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path, const ReadOptions& options = {});
+std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path,
+                                                   const ReadOptions& options = {});
 // The same through a file opened once (formats/file_io.h), named by its path.
 class InputFile;
-std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file, const ReadOptions& options = {});
+std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file,
+                                                   const ReadOptions& options = {});
 
 }  // namespace svodag

@@ -45,7 +45,8 @@ struct Outcome {
   uint64_t hash = 14695981039346656037ull;  // FNV-1a over the coordinates' bits
 };
 
-Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, size_t batch, bool colour = false) {
+Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, size_t batch,
+              bool colour = false) {
   Outcome outcome;
   ReadOptions options;
   options.skipBad = skipBad;
@@ -55,13 +56,17 @@ Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, siz
     std::vector<Triangle> out;
     for (;;) {
       const size_t n = stream->next(out, batch);
-      if (n != out.size()) bug(name, "next() returned a count other than what it appended", std::to_string(n));
+      if (n != out.size())
+        bug(name, "next() returned a count other than what it appended", std::to_string(n));
       if (n > batch) bug(name, "next() appended more triangles than asked for", std::to_string(n));
       if (n == 0) break;
       if (const auto* colours = stream->colours(); colours && colours->size() != n)
-        bug(name, "colours() does not hold one colour per triangle", std::to_string(colours->size()));
+        bug(name, "colours() does not hold one colour per triangle",
+            std::to_string(colours->size()));
       for (const Triangle& t : out) {
-        if (!isFinite(t)) bug(name, "a triangle with a NaN or infinite coordinate got through", skipBad ? "skipBad" : "strict");
+        if (!isFinite(t))
+          bug(name, "a triangle with a NaN or infinite coordinate got through",
+              skipBad ? "skipBad" : "strict");
         for (const Point3& p : t.v)
           for (double c : p) {
             uint64_t bits;
@@ -72,11 +77,13 @@ Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, siz
       outcome.triangles += n;
     }
     outcome.skipped = stream->skippedTriangles();
-    if (!skipBad && outcome.skipped != 0) bug(name, "triangles skipped without skipBad", std::to_string(outcome.skipped));
+    if (!skipBad && outcome.skipped != 0)
+      bug(name, "triangles skipped without skipBad", std::to_string(outcome.skipped));
   } catch (const Error& e) {
     const std::string message = e.what();
     if (e.kind() != ErrorKind::Input) bug(name, "an error of a kind other than Input", message);
-    if (message.rfind(name + ":", 0) != 0) bug(name, "an error message that does not start with the file name", message);
+    if (message.rfind(name + ":", 0) != 0)
+      bug(name, "an error message that does not start with the file name", message);
     outcome.failed = true;
   }
   return outcome;
@@ -86,19 +93,22 @@ Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, siz
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);
-  for (const char* name : {"fuzz-input.ply", "fuzz-input.obj", "fuzz-input.stl", "fuzz-input.off"}) {
+  for (const char* name :
+       {"fuzz-input.ply", "fuzz-input.obj", "fuzz-input.stl", "fuzz-input.off"}) {
     const Outcome strict = drain(name, bytes, /*skipBad=*/false, 64);
     const Outcome lenient = drain(name, bytes, /*skipBad=*/true, 5);
     // Colour may add errors (a NaN colour), never change the triangles of a file that reads.
     const Outcome coloured = drain(name, bytes, /*skipBad=*/false, 64, /*colour=*/true);
     if (!coloured.failed && (strict.failed || coloured.hash != strict.hash))
-      bug(name, "reading colour changed the triangles", std::to_string(coloured.triangles) + " triangles with colour");
-    if (!strict.failed && (lenient.failed || lenient.skipped != 0 || lenient.triangles != strict.triangles ||
-                           lenient.hash != strict.hash))
+      bug(name, "reading colour changed the triangles",
+          std::to_string(coloured.triangles) + " triangles with colour");
+    if (!strict.failed && (lenient.failed || lenient.skipped != 0 ||
+                           lenient.triangles != strict.triangles || lenient.hash != strict.hash))
       bug(name, "skipBad changed the result of a file that reads without errors",
           std::to_string(strict.triangles) + " triangles strictly, " +
-              (lenient.failed ? "an error" : std::to_string(lenient.triangles) + " triangles (" +
-                                                 std::to_string(lenient.skipped) + " skipped)") +
+              (lenient.failed ? "an error"
+                              : std::to_string(lenient.triangles) + " triangles (" +
+                                    std::to_string(lenient.skipped) + " skipped)") +
               " under skipBad");
   }
   return 0;
