@@ -2,6 +2,7 @@ add_library(svodag_core
   crash_point.cpp
   interrupter.cpp
   dag.cpp
+  octree_index.cpp
   reduce.cpp
   svo.cpp
   voxel_set.cpp

@@ -8,14 +8,17 @@ add_library(svodag_formats
   file_io.cpp
   file_mapping.cpp
   mesh/draco.cpp
+  mesh/gltf.cpp
   mesh/indexed_mesh.cpp
   mesh/mapped_file.cpp
   mesh/mesh.cpp
+  mesh/mtl.cpp
   mesh/obj.cpp
   mesh/off.cpp
   mesh/ply.cpp
   mesh/polygon.cpp
   mesh/stl.cpp
+  mesh/surface_colour.cpp
   mesh/text_scan.cpp
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp
@@ -24,7 +27,9 @@ add_library(svodag_formats
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats
   PUBLIC svodag::core
-  PRIVATE ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco)
+  PRIVATE ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json draco::draco ${STB_LIBRARY})
+# tinygltf is compiled into mesh/gltf.cpp; stb_image decodes its images.
+set_source_files_properties(mesh/gltf.cpp PROPERTIES INCLUDE_DIRECTORIES /usr/include/stb)
 
 # OpenVDB interop and the seed's comparison (which measures an OpenVDB grid):
 # a target of its own, so that only the commands that use OpenVDB load it and
@@ -37,3 +42,10 @@ add_library(svodag::vdb ALIAS svodag_vdb)
 target_link_libraries(svodag_vdb
   PUBLIC svodag::formats
   PRIVATE OpenVDB::openvdb nlohmann_json::nlohmann_json)
+
+# The texture reader, a module that `svodag build` dlopens from its own folder
+# only for a textured mesh (docs/colour.md): OpenImageIO stays out of svodag.
+add_library(svodag_texture_reader MODULE texture_reader.cpp)
+target_include_directories(svodag_texture_reader PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(svodag_texture_reader PRIVATE OpenImageIO::OpenImageIO)
+set_target_properties(svodag_texture_reader PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/apps)

@@ -13,16 +13,19 @@ add_library(svodag_pipeline
   cluster.cpp
   merge.cpp
   metadata.cpp
+  octree_colours.cpp
   partition.cpp
   progress.cpp
   resume.cpp
   stages.cpp
+  texture.cpp
   tile.cpp
   vdb_import.cpp
+  voxel_colour.cpp
   voxelize.cpp
   workdir.cpp
 )
 add_library(svodag::pipeline ALIAS svodag_pipeline)
 target_link_libraries(svodag_pipeline
   PUBLIC svodag::formats
-  PRIVATE svodag_exact Threads::Threads ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)
+  PRIVATE svodag_exact Threads::Threads ${CMAKE_DL_LIBS} ${XXHASH_LIBRARY} nlohmann_json::nlohmann_json)

@@ -8,6 +8,8 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/colour_read_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/gltf_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/off_test.cpp
@@ -24,6 +26,8 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/octree_colours_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
@@ -43,7 +47,9 @@ target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svod
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
 # lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).
 set_source_files_properties(${PROJECT_SOURCE_DIR}/render/lanes_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
-target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  SVODAG_TEXTURE_READER="$<TARGET_FILE:svodag_texture_reader>")
+add_dependencies(svodag_tests svodag_texture_reader)
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
