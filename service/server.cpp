@@ -239,6 +239,11 @@ struct Server::State {
     // needs the token, which CORS does not hand out).
     MHD_add_response_header(r, "Access-Control-Allow-Origin", "*");
     MHD_add_response_header(r, "Access-Control-Expose-Headers", "ETag, Content-Range, Content-Length, Accept-Ranges, Last-Modified, Location");
+    // No answer, errors included, is sniffed into a page or runs anything;
+    // the viewer's pages bring their own policy.
+    if (!MHD_get_response_header(r, "X-Content-Type-Options")) MHD_add_response_header(r, "X-Content-Type-Options", "nosniff");
+    if (!MHD_get_response_header(r, "Content-Security-Policy"))
+      MHD_add_response_header(r, "Content-Security-Policy", "default-src 'none'; frame-ancestors 'none'");
   }
 
   MHD_Result send(MHD_Connection* c, Request& req, unsigned status, MHD_Response* r, uint64_t bodyBytes) {

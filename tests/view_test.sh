@@ -20,8 +20,29 @@ source "$here/serve_lib.sh"
 mkdir -p "$work/root"
 "$svodag" build "$mesh" -o "$work/root/bunny.svdag" --depth 9 --threads 2 >/dev/null 2>&1 || fail "cannot build the bunny"
 
+# Files whose names are no DAG id (markup in them): never listed, so never on the index page.
+cp "$work/root/bunny.svdag" "$work/root/<img src=x onerror=alert(1)>.svdag"
+cp "$work/root/bunny.svdag" "$work/root/a\"b'c.svdag"
+
 # The viewer's files from beside the binary (the build tree's share/svodag/web).
 start_server --root "$work/root"
+expect 200 GET /v1/dags
+[ "$(grep -o '"id":' "$work/body" | wc -l)" = 1 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
+# Every answer, errors included, says nosniff and has a policy, once each.
+for request in "GET /" "GET /view/bunny" "GET /web/view.js" "HEAD /web/view.js -I" "GET /web/nothing.js" "GET /view/nothing" \
+  "GET /view/.hidden" "POST /view/bunny" "DELETE /web/view.js" "GET /v1/dags/nothing/meta"; do
+  code $request >/dev/null
+  [ "$(grep -ic '^X-Content-Type-Options: nosniff' "$work/headers")" = 1 ] || fail "$request: not one X-Content-Type-Options: nosniff"
+  [ "$(grep -ic "^Content-Security-Policy: default-src 'none'" "$work/headers")" = 1 ] || fail "$request: not one Content-Security-Policy"
+done
+# HEAD is GET without the body; a range or a condition on a viewer file gets the whole file.
+expect 200 GET /web/view.js
+whole=$(wc -c <"$work/body")
+expect 200 HEAD /web/view.js -I
+[ "$(header Content-Length)" = "$whole" ] || fail "HEAD /web/view.js: Content-Length $(header Content-Length), not $whole"
+expect 200 GET /web/view.js -H 'Range: bytes=0-9'
+[ "$(wc -c <"$work/body")" = "$whole" ] || fail "a range of /web/view.js is not the whole file"
+expect 200 GET /web/view.js -H 'If-None-Match: *'
 expect 200 GET /
 [[ "$(header Content-Type)" == "text/html; charset=utf-8" ]] || fail "/: Content-Type $(header Content-Type)"
 csp=$(header Content-Security-Policy)
