@@ -58,6 +58,14 @@ class Counter:
     release = threading.Event()
 
 
+class Hostile:
+    # What the proxy does to the page's requests for a hostile case: None
+    # (nothing), or a function (path, range, status, headers, body) -> body.
+    alter = None
+    stall = False  # requests for the DAG's bytes wait for `unstall`
+    unstall = threading.Event()
+
+
 class Proxy(http.server.BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
 
@@ -81,12 +89,16 @@ class Proxy(http.server.BaseHTTPRequestHandler):
                 Counter.holding = over
             if over:
                 Counter.release.wait()
+        if is_dag and Hostile.stall:
+            Hostile.unstall.wait()
         headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection", "keep-alive")}
         connection = http.client.HTTPConnection(upstream.hostname, upstream.port, timeout=60)
         connection.request(method, self.path, headers=headers)
         response = connection.getresponse()
         body = response.read()
         connection.close()
+        if Hostile.alter:
+            body = Hostile.alter(urllib.parse.urlparse(self.path).path, wanted, body)
         if is_dag:
             with Counter.lock:
                 Counter.dag_bytes += len(body)
@@ -103,6 +115,7 @@ class Proxy(http.server.BaseHTTPRequestHandler):
 
 proxy = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Proxy)
 proxy.daemon_threads = True
+proxy.handle_error = lambda request, address: None  # a page that gave up on a held request
 threading.Thread(target=proxy.serve_forever, daemon=True).start()
 page_base = f"http://127.0.0.1:{proxy.server_address[1]}"
 
@@ -307,6 +320,65 @@ try:
     messages = driver.get_log("browser")
     if messages:
         fail("the browser's console says: " + "; ".join(m["message"] for m in messages))
-    print(f"view_test: ok ({len(Counter.requests)} requests for the DAG's bytes)")
+    print(f"view_test: {len(Counter.requests)} requests for the DAG's bytes")
+
+    # Hostile data: each case ends with the page saying what is wrong, the
+    # stream stopped short, no level that failed its check on the GPU.
+    def hostile_meta(change):
+        def alter(path, wanted, body):
+            if path != f"/v1/dags/{dag_id}/meta":
+                return body
+            m = json.loads(body)
+            change(m)
+            return json.dumps(m).encode()
+        return alter
+
+    def garbled_word(level, word, *values):
+        # The words from `word` of level `level` replaced by `values` in whatever range holds them.
+        at = meta["levels"][level]["offset"] + 4 * word
+        def alter(path, wanted, body):
+            m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
+            if path != f"/v1/dags/{dag_id}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - 4 * len(values):
+                return body
+            i = at - int(m.group(1))
+            return body[:i] + b"".join(v.to_bytes(4, "little") for v in values) + body[i + 4 * len(values):]
+        return alter
+
+    def shift_level(m):
+        m["levels"][2]["offset"] = m["levels"][1]["offset"]
+    def drop_level(m):
+        m["levels"].pop()
+    def longer_file(m):
+        m["levels"][-1]["bytes"] += 8 * (m["bytes"] // 8 + 1)
+    cases = [
+        ("a /meta with two levels at one offset", hostile_meta(shift_level), "", "overlaps the section before it"),
+        ("a /meta with a level less", hostile_meta(drop_level), "", "levels, its depth"),
+        ("a /meta whose last level runs past the file", hostile_meta(longer_file), "", "runs past the file's"),
+        ("a reference out of range", garbled_word(1, 1, 0xFFFFFFF0), "", "refers to 4294967280, not a node of level 2"),
+        ("a reference into a node", garbled_word(1, 1, 1), "", "refers to 1, not a node of level 2"),
+        ("a child mask past 8 bits", garbled_word(2, 0, 0x1FF), "", "is not a node's child mask"),
+        ("an empty leaf", garbled_word(meta["header"]["depth"] - 2, 0, 0, 0), "", "leaf 0 is empty"),
+        ("a server that stalls", None, "&stall=1", "the server sent nothing for 1 s"),
+    ]
+    for number, (what, alter, extra, expected) in enumerate(cases):
+        Hostile.alter, Hostile.stall = alter, alter is None
+        # A query of its own: the same address again would only move to its fragment.
+        driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&case={number}{extra}{fragment}")
+        deadline = time.time() + 120
+        while time.time() < deadline and not (state() or {}).get("error"):
+            time.sleep(0.05)
+        s = state() or {}
+        if not s.get("error"):
+            fail(f"{what}: the page says nothing: {json.dumps(s)[:400]}")
+        shown = driver.find_element("id", "status").text
+        if expected not in s["error"] or shown != s["error"] or s["done"]:
+            fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
+        print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
+    Hostile.alter, Hostile.stall = None, False
+    Hostile.unstall.set()
+    unexpected = [m["message"] for m in driver.get_log("browser") if "svodag viewer: " not in m["message"]]
+    if unexpected:
+        fail("the browser's console says: " + "; ".join(unexpected))
+    print(f"view_test: ok")
 finally:
     driver.quit()

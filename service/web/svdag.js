@@ -24,6 +24,18 @@ export function planOf(meta) {
     if (s.level !== i || s.kind !== kind) throw new Error(`level ${i} of the /meta is not the ${kind} level`);
     if (!(s.bytes > 0) || s.bytes % (kind === 'leaves' ? 8 : 4) !== 0) throw new Error(`level ${i}: ${s.bytes} bytes`);
   });
+  // Every section where the file has room for it, in order, none overlapping:
+  // a /meta that says otherwise would have the page read other bytes as a level.
+  if (!Number.isSafeInteger(meta.bytes) || meta.bytes <= 0) throw new Error(`the /meta gives the file ${meta.bytes} bytes`);
+  let end = 0;
+  for (const s of [...meta.levels].sort((a, b) => a.offset - b.offset)) {
+    const what = `the /meta's ${s.kind} section at ${s.offset} (${s.bytes} bytes)`;
+    if (!Number.isSafeInteger(s.offset) || !Number.isSafeInteger(s.bytes) || s.offset % 4 !== 0 || s.bytes < 0)
+      throw new Error(`${what} is not a 4-aligned byte range`);
+    if (s.offset < end) throw new Error(`${what} overlaps the section before it`);
+    if (s.offset + s.bytes > meta.bytes) throw new Error(`${what} runs past the file's ${meta.bytes} bytes`);
+    end = s.offset + s.bytes;
+  }
   return {
     id: meta.id,
     bytes: meta.bytes,
@@ -58,4 +70,47 @@ export function coarseBox(plan, words, last) {
   };
   visit(0, 0, [0, 0, 0]);
   return { lo, hi };
+}
+
+// Checks level l's words (a Uint32Array) as the shader will walk them, before
+// they go to the GPU: interior nodes a non-zero 8-bit mask and its references
+// back to back to the level's end, leaves non-zero; and the references of
+// level l-1 (`above`, checked before) each a node of this level. So no
+// bytes, however garbled, make a ray read outside the levels or a wrong
+// node: a level that breaks this stops the stream with a message.
+// Returns what checkLevel needs of it for level l+1.
+export function checkLevel(plan, l, words, above) {
+  const where = `level ${l} of the DAG`;
+  const isNode = new Uint8Array(words.length);  // interior: a node starts at this word
+  if (l === plan.depth - 2) {
+    for (let i = 0; i < words.length; i += 2)
+      if ((words[i] | words[i + 1]) === 0) throw new Error(`${where}: leaf ${i / 2} is empty`);
+  } else {
+    for (let i = 0; i < words.length; ) {
+      const mask = words[i];
+      if (mask === 0 || mask > 0xff) throw new Error(`${where}: word ${i} is not a node's child mask (${mask})`);
+      isNode[i] = 1;
+      i += 1 + popcount8(mask);
+      if (i > words.length) throw new Error(`${where}: the node at its end runs past it`);
+    }
+  }
+  if (above) {
+    const leaves = l === plan.depth - 2;
+    for (let i = 0; i < above.words.length; ) {
+      const count = popcount8(above.words[i]);
+      for (let k = 1; k <= count; ++k) {
+        const ref = above.words[i + k];
+        const ok = leaves ? ref < words.length / 2 : ref < words.length && isNode[ref] === 1;
+        if (!ok) throw new Error(`level ${l - 1} of the DAG: word ${i + k} refers to ${ref}, not a ${leaves ? 'leaf' : 'node'} of level ${l}`);
+      }
+      i += 1 + count;
+    }
+  }
+  return { words };
+}
+
+function popcount8(x) {
+  let n = 0;
+  for (; x; x &= x - 1) ++n;
+  return n;
 }

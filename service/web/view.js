@@ -3,12 +3,13 @@
 // span before a ray stops at it; default 1, 0: every ray to its voxel),
 // budget (MB of GPU memory for the levels; default 1024), width and height
 // (the canvas in pixels; default: the window), timing=1 (frame times, at
-// the cost of waiting for the GPU after each frame). The camera is in the
+// the cost of waiting for the GPU after each frame), stall (seconds the
+// server may send nothing before the page gives up; default 30). The camera is in the
 // fragment (camera.js). window.viewerState says how far it is, for people
 // and for the tests (tests/view_test.py).
 
-import { planOf, coarseBox } from './svdag.js';
-import { fetchRange } from './stream.js';
+import { planOf, coarseBox, checkLevel } from './svdag.js';
+import { fetchRange, fetchWatched, setStallSeconds } from './stream.js';
 import { OrbitCamera } from './camera.js';
 import { Tracer } from './tracer.js';
 
@@ -23,7 +24,9 @@ const options = {
   width: Math.floor(number('width', 0)),
   height: Math.floor(number('height', 0)),
   timing: query.get('timing') === '1',
+  stallSeconds: number('stall', 30) || 30,
 };
+setStallSeconds(options.stallSeconds);
 const id = decodeURIComponent(location.pathname.replace(/^\/view\//, ''));
 const dagUrl = `/v1/dags/${encodeURIComponent(id)}`;
 const light = (() => {
@@ -75,8 +78,10 @@ function requestDraw() {
 function draw() {
   drawPending = false;
   const started = performance.now();
-  const rays = camera.rays(plan, canvas.width, canvas.height);
-  const coneSlope = (options.lod * 2 * rays.tanHalfFov) / canvas.height;
+  // The drawing buffer, which the browser may make smaller than the canvas asked for.
+  const width = tracer.gl.drawingBufferWidth, height = tracer.gl.drawingBufferHeight;
+  const rays = camera.rays(plan, width, height);
+  const coneSlope = (options.lod * 2 * rays.tanHalfFov) / height;
   tracer.draw(rays, coneSlope, light);
   const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), at: started, ms: null };
   if (options.timing) {
@@ -176,7 +181,7 @@ window.addEventListener('keydown', (e) => {
   cameraMoved();
 });
 window.addEventListener('hashchange', () => {
-  if (camera.readFragment(location.hash)) requestDraw();
+  if (plan && camera.readFragment(location.hash, plan)) requestDraw();
 });
 
 document.getElementById('save').addEventListener('click', () => {
@@ -206,17 +211,21 @@ function fitCamera() {
 }
 
 async function text(url) {
-  const response = await fetch(url, { credentials: 'omit', referrerPolicy: 'no-referrer' });
+  const { response, read } = await fetchWatched(url, { credentials: 'omit', referrerPolicy: 'no-referrer' });
+  const decoder = new TextDecoder();
+  let body = '';
+  for (let chunk = await read(); !chunk.done; chunk = await read()) body += decoder.decode(chunk.value, { stream: true });
+  body += decoder.decode();
   if (!response.ok) {
     let message = `${url}: ${response.status}`;
     try {
-      message = (await response.json()).error || message;
+      message = JSON.parse(body).error || message;
     } catch (ignored) {
       // not JSON: the status says it
     }
     throw new Error(message);
   }
-  return response.text();
+  return body;
 }
 
 // The first levels that lie within 64 KB of the root's start and a 20th of
@@ -269,16 +278,19 @@ async function start() {
   state.levelsPlanned = n;
   state.bytesPlanned = prefix.length + plan.levels.slice(prefix.count, n).reduce((sum, s) => sum + s.bytes, 0);
   tracer.allocate(plan, n);
-  cameraSet = camera.readFragment(location.hash);
+  cameraSet = camera.readFragment(location.hash, plan);
   fitLevel = Math.min(2, plan.depth - 3, n - 1);
   showProgress();
 
+  let checked = null;  // the level before, checked
   for (let l = 0; l < n && !state.error; ++l) {
     const s = plan.levels[l];
     const at = s.offset - prefix.offset;
     const bytes = l < prefix.count ? (await prefixBytes).subarray(at, at + s.bytes) : await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, received);
+    const words = new Uint32Array(bytes.buffer, bytes.byteOffset, bytes.byteLength / 4);
+    checked = checkLevel(plan, l, words, checked);
     tracer.upload(l, bytes);
-    if (l <= fitLevel) coarseWords.push(new Uint32Array(bytes.buffer, bytes.byteOffset, bytes.byteLength / 4));
+    if (l <= fitLevel) coarseWords.push(words);
     if (!cameraSet && l === fitLevel) {
       fitCamera();
       history.replaceState(null, '', location.pathname + location.search + camera.fragment());
