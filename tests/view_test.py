@@ -322,6 +322,21 @@ try:
         fail("the browser's console says: " + "; ".join(m["message"] for m in messages))
     print(f"view_test: {len(Counter.requests)} requests for the DAG's bytes")
 
+    # A camera in the address that 32-bit floats cannot trace (an eye its
+    # target cannot be told apart from, one or a target far past the grid):
+    # the page frames the model instead of drawing nothing.
+    cameras = [("an eye on its target", {**start, "dist": 1e-300}), ("an eye past 2^40 voxels", {**start, "dist": 1e300}),
+               ("a target past 2^40 voxels", {**start, "tx": 1e300})]
+    for number, (what, hostile) in enumerate(cameras):
+        shared = "#" + "&".join(f"{k}={v!r}" for k, v in hostile.items())
+        driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&camera={number}{shared}")
+        framed = wait_for(f"the picture of {what}", lambda s: s["done"] and len(s["frames"]) > 0
+                          and s["frames"][-1]["levels"] == s["levelCount"])
+        shown = float(hits(canvas()).mean())
+        print(f"view_test: {what}: drawn from {framed['frames'][-1]['camera']}, {shown * 100:.1f} % of the pixels hit")
+        if framed["frames"][-1]["camera"] == shared or shown < 0.05:
+            fail(f"{what}: the page drew {shown * 100:.1f} % hits from {framed['frames'][-1]['camera']}")
+
     # Hostile data: each case ends with the page saying what is wrong, the
     # stream stopped short, no level that failed its check on the GPU.
     def hostile_meta(change):

@@ -25,8 +25,10 @@ export class OrbitCamera {
     this.dist = (radius / Math.sin((this.fov * Math.PI) / 360)) * s;
   }
 
-  // From a fragment such as "#az=30&el=10&..."; false when it names no camera.
-  readFragment(fragment) {
+  // From a fragment such as "#az=30&el=10&..."; false when it names no
+  // camera, or none the shader can trace in 32-bit floats for `plan`'s grid
+  // (an eye past 2^40 voxels, or one its target cannot be told apart from).
+  readFragment(fragment, plan) {
     const params = new URLSearchParams(fragment.replace(/^#/, ''));
     const values = {};
     for (const k of keys) {
@@ -36,11 +38,16 @@ export class OrbitCamera {
       values[k] = x;
     }
     if (!(values.dist > 0) || !(values.fov > 0 && values.fov < 180)) return false;
-    this.az = values.az;
-    this.el = Math.max(-89.9, Math.min(89.9, values.el));
-    this.dist = values.dist;
-    this.target = [values.tx, values.ty, values.tz];
-    this.fov = values.fov;
+    const read = new OrbitCamera();
+    read.az = values.az;
+    read.el = Math.max(-89.9, Math.min(89.9, values.el));
+    read.dist = values.dist;
+    read.target = [values.tx, values.ty, values.tz];
+    read.fov = values.fov;
+    const rays = read.rays(plan, 1, 1);
+    const usable = (v) => v.every((x) => Number.isFinite(x) && Math.abs(x) <= 2 ** 40);
+    if (!usable(rays.eye) || !usable(rays.forward) || !usable(rays.right) || length(rays.forward) < 0.5) return false;
+    Object.assign(this, read);
     return true;
   }
 
