@@ -373,6 +373,10 @@ try:
         ("a reference into a node", garbled_word(1, 1, 1), "", "refers to 1, not a node of level 2"),
         ("a child mask past 8 bits", garbled_word(2, 0, 0x1FF), "", "is not a node's child mask"),
         ("an empty leaf", garbled_word(meta["header"]["depth"] - 2, 0, 0, 0), "", "leaf 0 is empty"),
+        ("a /meta of another build (its checksum)", hostile_meta(lambda m: m.update(checksum="0" * len(m["checksum"]))), "",
+         "the DAG changed on the server while it streamed"),
+        ("a range cut short", lambda path, wanted, body: body[:-100] if wanted and path == f"/v1/dags/{dag_id}" else body, "",
+         "the range ended after"),
         ("a server that stalls", None, "&stall=1", "the server sent nothing for 1 s"),
     ]
     for number, (what, alter, extra, expected) in enumerate(cases):

@@ -77,7 +77,9 @@ head -c $((4 * 1024 * 1024 + 1)) /dev/zero >"$work/web/big.js"  # past the 4 MiB
 echo 'x' >"$work/secret.js"
 start_server --root "$work/root" --web "$work/web"
 for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.txt /web/../secret.js /web/%2e%2e/secret.js \
-  /web/..%2fsecret.js /web/.%2e/secret.js /web/%2fetc%2fpasswd /web/ /web/view.js%00.html /web/View.js /view/../web/view.js; do
+  /web/..%2fsecret.js /web/.%2e/secret.js /web/%2fetc%2fpasswd /web/ /web/view.js%00.html /web/View.js /view/../web/view.js \
+  /web/%252e%252e/secret.js /web/..%5csecret.js '/web/..\secret.js' /web/%c0%ae%c0%ae/secret.js /web/view.JS /web/VIEW.js \
+  /web/view.js. /web/view.js/ "/web/$(printf 'a%.0s' $(seq 3000)).js" /view/%2e%2e%2fweb%2fview.js /view/bunny%00; do
   got=$(code GET "$path" --path-as-is)
   [ "$got" = 404 ] || [ "$got" = 400 ] || fail "GET $path: $got, expected 404"
   ! grep -q 'root:\|secret\|^x$' "$work/body" || fail "GET $path served a file from outside"
