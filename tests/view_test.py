@@ -337,6 +337,17 @@ try:
         if framed["frames"][-1]["camera"] == shared or shown < 0.05:
             fail(f"{what}: the page drew {shown * 100:.1f} % hits from {framed['frames'][-1]['camera']}")
 
+    # Rays out of steps (24 here, 4096 by default) are magenta, never the
+    # background: a picture cut short does not pass for a whole one.
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&lod=0&steps=24{fragment}")
+    wait_for("the picture with 24 steps a ray", lambda s: s["done"] and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == s["levelCount"])
+    short = canvas()
+    magenta = (short == [255, 0, 255]).all(axis=2)
+    lost = float((~hits(short) & hits(cpu)).mean())
+    print(f"view_test: 24 steps a ray: {magenta.mean() * 100:.1f} % of the pixels out of steps, {lost * 100:.2f} % drawn as misses the CPU hits")
+    if not magenta.any() or lost > 0:
+        fail(f"rays out of steps: {magenta.mean() * 100:.1f} % magenta, {lost * 100:.2f} % hits lost to the background")
+
     # Hostile data: each case ends with the page saying what is wrong, the
     # stream stopped short, no level that failed its check on the GPU.
     def hostile_meta(change):

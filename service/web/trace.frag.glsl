@@ -29,6 +29,7 @@ uniform float uTanHalfFov, uAspect;
 uniform vec2 uSize;
 uniform float uConeSlope;  // 0: every ray down to its voxel
 uniform vec3 uLight;       // unit, towards the light
+uniform int uMaxSteps;     // at most kMaxSteps: the steps a ray may take
 
 out vec4 outColour;
 
@@ -158,7 +159,8 @@ void main() {
   pickChild();
 
   bool hit = false;
-  for (int step = 0; step < kMaxSteps; ++step) {
+  int step = 0;
+  for (; step < kMaxSteps && step < uMaxSteps; ++step) {
     int width = 1 << shift;
     int octant = (((c.x >> shift) & 1) | (((c.y >> shift) & 1) << 1) | (((c.z >> shift) & 1) << 2)) ^ flip;
     if (((stackMask[shift] >> octant) & 1u) != 0u) {
@@ -187,6 +189,9 @@ void main() {
     shift = up;
     c = n & ivec3(~((1 << up) - 1));
   }
+  // A ray that ran out of steps is neither hit nor miss: magenta, never
+  // the background, so the picture does not pass for a whole one.
+  if (!hit && step >= min(kMaxSteps, uMaxSteps)) outColour = vec4(1.0, 0.0, 1.0, 1.0);
   if (!hit) return;
 
   // The face the ray entered its cube through (render/shading.cpp).

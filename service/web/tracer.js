@@ -89,8 +89,9 @@ export class Tracer {
   }
 
   // One picture of the loaded levels. rays: OrbitCamera.rays(); coneSlope:
-  // the level of detail (0: every ray to its voxel); light: unit vector.
-  draw(rays, coneSlope, light) {
+  // the level of detail (0: every ray to its voxel); light: unit vector;
+  // maxSteps: the steps a ray may take (the shader's kMaxSteps at most).
+  draw(rays, coneSlope, light, maxSteps) {
     const gl = this.gl, u = this.uniforms;
     const width = gl.drawingBufferWidth, height = gl.drawingBufferHeight;
     gl.viewport(0, 0, width, height);
@@ -111,6 +112,7 @@ export class Tracer {
     gl.uniform2f(u.uSize, width, height);
     gl.uniform1f(u.uConeSlope, coneSlope);
     gl.uniform3fv(u.uLight, light);
+    gl.uniform1i(u.uMaxSteps, maxSteps);
     gl.drawArrays(gl.TRIANGLES, 0, 3);
   }
 

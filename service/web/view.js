@@ -4,7 +4,9 @@
 // budget (MB of GPU memory for the levels; default 1024), width and height
 // (the canvas in pixels; default: the window), timing=1 (frame times, at
 // the cost of waiting for the GPU after each frame), stall (seconds the
-// server may send nothing before the page gives up; default 30). The camera is in the
+// server may send nothing before the page gives up; default 30), steps
+// (the steps a ray may take, at most and by default 4096: a ray out of
+// steps is drawn magenta). The camera is in the
 // fragment (camera.js). window.viewerState says how far it is, for people
 // and for the tests (tests/view_test.py).
 
@@ -25,6 +27,7 @@ const options = {
   height: Math.floor(number('height', 0)),
   timing: query.get('timing') === '1',
   stallSeconds: number('stall', 30) || 30,
+  maxSteps: Math.min(4096, Math.floor(number('steps', 4096))),
 };
 setStallSeconds(options.stallSeconds);
 const id = decodeURIComponent(location.pathname.replace(/^\/view\//, ''));
@@ -82,7 +85,7 @@ function draw() {
   const width = tracer.gl.drawingBufferWidth, height = tracer.gl.drawingBufferHeight;
   const rays = camera.rays(plan, width, height);
   const coneSlope = (options.lod * 2 * rays.tanHalfFov) / height;
-  tracer.draw(rays, coneSlope, light);
+  tracer.draw(rays, coneSlope, light, options.maxSteps);
   const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), at: started, ms: null };
   if (options.timing) {
     tracer.finish();
