@@ -9,12 +9,18 @@ export const kMaxDepth = 21;
 // The plan of a DAG from its /meta: the levels root first, as the file
 // holds them.
 export function planOf(meta) {
-  const header = meta.header || {};
+  const object = (x) => typeof x === 'object' && x !== null && !Array.isArray(x);
+  if (!object(meta) || !object(meta.header) || !Array.isArray(meta.levels) || !meta.levels.every(object))
+    throw new Error('the /meta is not an object with a header and a list of sections');
+  const header = meta.header;
   const depth = header.depth;
   if (!Number.isInteger(depth) || depth < 3 || depth > kMaxDepth) throw new Error(`the DAG's depth ${depth} is not 3..${kMaxDepth}`);
+  const finite = (x) => typeof x === 'number' && Number.isFinite(x);
+  if (!Array.isArray(header.origin) || header.origin.length !== 3 || !header.origin.every(finite) || !(finite(header.voxel_size) && header.voxel_size > 0))
+    throw new Error(`the /meta's grid (origin ${JSON.stringify(header.origin)}, voxel size ${header.voxel_size}) is not three finite numbers and a positive one`);
   const levels = [];
   const sections = [];
-  for (const s of meta.levels || []) {
+  for (const s of meta.levels) {
     if (s.kind === 'interior' || s.kind === 'leaves') levels.push(s);
     else sections.push(s);
   }

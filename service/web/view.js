@@ -251,7 +251,13 @@ async function start() {
     text('/web/trace.frag.glsl'),
     text(`${dagUrl}/meta`),
   ]);
-  plan = planOf(JSON.parse(metaText));
+  let meta;
+  try {
+    meta = JSON.parse(metaText);
+  } catch (e) {
+    throw new Error(`the /meta is not JSON (${e.message})`);
+  }
+  plan = planOf(meta);
   // The coarse levels in one request, asked for before the GPU is set up
   // (which takes a second on a software rasteriser): one round trip before
   // the first picture instead of one per level.
