@@ -348,6 +348,17 @@ try:
     if not magenta.any() or lost > 0:
         fail(f"rays out of steps: {magenta.mean() * 100:.1f} % magenta, {lost * 100:.2f} % hits lost to the background")
 
+    # A wheel turned past what a float holds, either way: the view stays one
+    # the shader can trace.
+    for delta in (1e6, -1e6):
+        before = driver.execute_script("return location.hash")
+        driver.execute_script(f"document.getElementById('view').dispatchEvent(new WheelEvent('wheel', {{deltaY: {delta}, cancelable: true}}))")
+        wheeled = wait_for(f"the picture after a wheel of {delta}", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash"))
+        shown = float(hits(canvas()).mean())
+        print(f"view_test: a wheel of {delta:g}: {before} -> {wheeled['frames'][-1]['camera']}, {shown * 100:.1f} % of the pixels hit")
+        if shown < 0.05 or "Infinity" in wheeled["frames"][-1]["camera"] or "NaN" in wheeled["frames"][-1]["camera"]:
+            fail(f"a wheel of {delta:g} left the camera at {wheeled['frames'][-1]['camera']}, {shown * 100:.1f} % hits")
+
     # Hostile data: each case ends with the page saying what is wrong, the
     # stream stopped short, no level that failed its check on the GPU.
     def hostile_meta(change):

@@ -44,11 +44,22 @@ export class OrbitCamera {
     read.dist = values.dist;
     read.target = [values.tx, values.ty, values.tz];
     read.fov = values.fov;
-    const rays = read.rays(plan, 1, 1);
-    const usable = (v) => v.every((x) => Number.isFinite(x) && Math.abs(x) <= 2 ** 40);
-    if (!usable(rays.eye) || !usable(rays.forward) || !usable(rays.right) || length(rays.forward) < 0.5) return false;
+    if (!read.traceable(plan)) return false;
     Object.assign(this, read);
     return true;
+  }
+
+  // Whether the shader can trace this camera in 32-bit floats for `plan`'s
+  // grid: its eye and directions finite within 2^40 voxels, the eye apart
+  // from its target.
+  traceable(plan) {
+    const rays = this.rays(plan, 1, 1);
+    const usable = (v) => v.every((x) => Number.isFinite(x) && Math.abs(x) <= 2 ** 40);
+    return usable(rays.eye) && usable(rays.forward) && usable(rays.right) && length(rays.forward) >= 0.5;
+  }
+
+  copy() {
+    return Object.assign(new OrbitCamera(), this, { target: [...this.target] });
   }
 
   fragment() {

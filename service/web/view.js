@@ -85,6 +85,7 @@ function draw() {
   const width = tracer.gl.drawingBufferWidth, height = tracer.gl.drawingBufferHeight;
   const rays = camera.rays(plan, width, height);
   const coneSlope = (options.lod * 2 * rays.tanHalfFov) / height;
+  lastTraceable = camera.copy();
   tracer.draw(rays, coneSlope, light, options.maxSteps);
   const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), at: started, ms: null };
   if (options.timing) {
@@ -95,7 +96,11 @@ function draw() {
   state.frames.push(frame);
 }
 
+// A move (a drag, the wheel, a key, a pinch) that leaves no camera the
+// shader can trace is undone: the view stays the last one drawn.
+let lastTraceable = null;  // the camera of the last picture
 function cameraMoved() {
+  if (plan && !camera.traceable(plan) && lastTraceable) Object.assign(camera, lastTraceable.copy());
   history.replaceState(null, '', location.pathname + location.search + camera.fragment());
   requestDraw();
 }
