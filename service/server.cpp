@@ -55,7 +55,9 @@ std::string utc(double unixSeconds, const char* format) {
   std::strftime(text, sizeof text, format, &tm);
   return text;
 }
-std::string isoDate(double unixSeconds) { return unixSeconds <= 0 ? "" : utc(unixSeconds, "%Y-%m-%dT%H:%M:%SZ"); }
+std::string isoDate(double unixSeconds) {
+  return unixSeconds <= 0 ? "" : utc(unixSeconds, "%Y-%m-%dT%H:%M:%SZ");
+}
 
 // What a request needs between the calls libmicrohttpd makes for it.
 struct Request {
@@ -63,15 +65,16 @@ struct Request {
   bool started = false;
   // POST /v1/builds
   bool upload = false;
-  std::string body;          // JSON body
-  std::string uploadPath;    // the mesh being received
+  std::string body;        // JSON body
+  std::string uploadPath;  // the mesh being received
   int uploadFd = -1;
   uint64_t received = 0;
   bool tooLarge = false;
   bool writeFailed = false;
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
-  std::atomic<int>* arriving = nullptr;  // the server's count of uploads arriving, while this is one
+  std::atomic<int>* arriving =
+      nullptr;  // the server's count of uploads arriving, while this is one
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
     if (arriving) --*arriving;
@@ -115,12 +118,14 @@ size_t unescape(void*, struct MHD_Connection*, char* s) { return http::percentDe
 constexpr uint64_t kSmallBody = 256 * 1024;
 
 // Error texts can quote bytes of a mesh: never let them break the JSON.
-std::string dumpJson(const Json& j) { return j.dump(-1, ' ', false, Json::error_handler_t::replace); }
+std::string dumpJson(const Json& j) {
+  return j.dump(-1, ' ', false, Json::error_handler_t::replace);
+}
 
 // What a preview's child process (svodag-render preview) came to.
 struct RenderOutcome {
   enum Kind { Done, Changed, Failed, Died } kind = Failed;
-  std::string message;  // Failed: the renderer's error, naming the DAG; Died: why
+  std::string message;           // Failed: the renderer's error, naming the DAG; Died: why
   uint64_t rays = 0, steps = 0;  // Done: what it traced
 };
 
@@ -129,23 +134,39 @@ struct RenderOutcome {
 // DAG rewritten under the trace, or any fault of the render, ends the child
 // and never the server. Bounded in time (killed past the limit) and in
 // address space (the DAG's mapping plus config.previewMemoryBytes).
-RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int width, int height, double azimuth,
-                            double elevation, const std::string& output) {
+RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int width, int height,
+                            double azimuth, double elevation, const std::string& output) {
   const auto number = [](double x) {
     char text[32];
     std::snprintf(text, sizeof text, "%.17g", x);  // exactly the value parsed from the request
     return std::string(text);
   };
-  std::vector<std::string> args = {config.renderBinary, "preview", "--fd", "3", "--name", dag.name, "--checksum", dag.checksum,
-                                   "--width", std::to_string(width), "--height", std::to_string(height),
-                                   "--azimuth", number(azimuth), "--elevation", number(elevation), "-o", output};
+  std::vector<std::string> args = {config.renderBinary,
+                                   "preview",
+                                   "--fd",
+                                   "3",
+                                   "--name",
+                                   dag.name,
+                                   "--checksum",
+                                   dag.checksum,
+                                   "--width",
+                                   std::to_string(width),
+                                   "--height",
+                                   std::to_string(height),
+                                   "--azimuth",
+                                   number(azimuth),
+                                   "--elevation",
+                                   number(elevation),
+                                   "-o",
+                                   output};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   const rlim_t addressSpace = rlim_t(dag.bytes + config.previewMemoryBytes);
   const int dagFd = dag.file->fd;
   int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throw Error(ErrorKind::Io, "cannot make a pipe for the renderer");
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0)
+    throw Error(ErrorKind::Io, "cannot make a pipe for the renderer");
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
@@ -165,8 +186,10 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
     ::dup2(pipeFds[1], 2);
     const int devNull = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
     ::dup2(devNull, 0);
-    if (dagFd == 3) ::fcntl(3, F_SETFD, 0);  // dup2 onto itself would keep close-on-exec
-    else ::dup2(dagFd, 3);
+    if (dagFd == 3)
+      ::fcntl(3, F_SETFD, 0);  // dup2 onto itself would keep close-on-exec
+    else
+      ::dup2(dagFd, 3);
     const rlimit limit{addressSpace, addressSpace};
     ::setrlimit(RLIMIT_AS, &limit);
     ::execv(argv[0], argv.data());
@@ -175,9 +198,10 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
   ::close(pipeFds[1]);
   // The child's stdout and stderr: its counts, or its error, in a few lines.
   std::string text;
-  const bool timedOut = readChildOutput(pipeFds[0], pid, config.previewTimeLimitSeconds, [&](const char* data, size_t size) {
-    if (text.size() < 65536) text.append(data, size);
-  });
+  const bool timedOut = readChildOutput(pipeFds[0], pid, config.previewTimeLimitSeconds,
+                                        [&](const char* data, size_t size) {
+                                          if (text.size() < 65536) text.append(data, size);
+                                        });
   ::close(pipeFds[0]);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
@@ -186,7 +210,9 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
   if (WIFSIGNALED(status)) {
     outcome.kind = RenderOutcome::Died;
     outcome.message = "the renderer failed (signal " + std::to_string(WTERMSIG(status)) +
-                      (timedOut ? ": past the preview time limit of " + std::to_string(config.previewTimeLimitSeconds) + " s)" : ")");
+                      (timedOut ? ": past the preview time limit of " +
+                                      std::to_string(config.previewTimeLimitSeconds) + " s)"
+                                : ")");
     return outcome;
   }
   const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 127;
@@ -201,8 +227,10 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
     static const std::string prefix = "svodag: error: ";
     const size_t at = text.rfind(prefix);
     const size_t end = at == std::string::npos ? at : text.find('\n', at);
-    outcome.message = at == std::string::npos ? "the renderer failed (exit " + std::to_string(code) + ")"
-                                              : text.substr(at + prefix.size(), end == std::string::npos ? end : end - at - prefix.size());
+    outcome.message = at == std::string::npos
+                          ? "the renderer failed (exit " + std::to_string(code) + ")"
+                          : text.substr(at + prefix.size(),
+                                        end == std::string::npos ? end : end - at - prefix.size());
   }
   return outcome;
 }
@@ -219,8 +247,8 @@ struct Server::State {
   std::mutex metricsMutex;
   std::map<std::pair<std::string, unsigned>, uint64_t> requests;  // (route, status) -> count
   std::atomic<uint64_t> bytesSent{0};
-  std::mutex previewMutex;  // one preview rendered at a time
-  std::atomic<int> uploadsArriving{0};  // each may become a waiting build
+  std::mutex previewMutex;                                // one preview rendered at a time
+  std::atomic<int> uploadsArriving{0};                    // each may become a waiting build
   std::atomic<uint64_t> previewRays{0}, previewSteps{0};  // what the previews traced
   // Open connections, for the watchdog that closes those whose request
   // takes longer than the header or request timeout to arrive.
@@ -230,7 +258,8 @@ struct Server::State {
   bool stopping = false;
   std::thread watchdog;
 
-  State(ServerConfig c, Catalog& cat, JobRunner& j) : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
+  State(ServerConfig c, Catalog& cat, JobRunner& j)
+      : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
 
   // --- responses ---------------------------------------------------------------
 
@@ -238,15 +267,20 @@ struct Server::State {
     // Browsers on other origins may read DAGs (reading is public; writing
     // needs the token, which CORS does not hand out).
     MHD_add_response_header(r, "Access-Control-Allow-Origin", "*");
-    MHD_add_response_header(r, "Access-Control-Expose-Headers", "ETag, Content-Range, Content-Length, Accept-Ranges, Last-Modified, Location");
+    MHD_add_response_header(
+        r, "Access-Control-Expose-Headers",
+        "ETag, Content-Range, Content-Length, Accept-Ranges, Last-Modified, Location");
     // No answer, errors included, is sniffed into a page or runs anything;
     // the viewer's pages bring their own policy.
-    if (!MHD_get_response_header(r, "X-Content-Type-Options")) MHD_add_response_header(r, "X-Content-Type-Options", "nosniff");
+    if (!MHD_get_response_header(r, "X-Content-Type-Options"))
+      MHD_add_response_header(r, "X-Content-Type-Options", "nosniff");
     if (!MHD_get_response_header(r, "Content-Security-Policy"))
-      MHD_add_response_header(r, "Content-Security-Policy", "default-src 'none'; frame-ancestors 'none'");
+      MHD_add_response_header(r, "Content-Security-Policy",
+                              "default-src 'none'; frame-ancestors 'none'");
   }
 
-  MHD_Result send(MHD_Connection* c, Request& req, unsigned status, MHD_Response* r, uint64_t bodyBytes) {
+  MHD_Result send(MHD_Connection* c, Request& req, unsigned status, MHD_Response* r,
+                  uint64_t bodyBytes) {
     addCommonHeaders(r);
     enter(connectionOf(c), Phase::Answering);
     req.status = status;
@@ -258,40 +292,51 @@ struct Server::State {
 
   using Headers = std::initializer_list<std::pair<const char*, std::string>>;
 
-  MHD_Result sendText(MHD_Connection* c, Request& req, unsigned status, const std::string& body, const char* type, Headers headers = {}) {
-    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()), MHD_RESPMEM_MUST_COPY);
+  MHD_Result sendText(MHD_Connection* c, Request& req, unsigned status, const std::string& body,
+                      const char* type, Headers headers = {}) {
+    MHD_Response* r = MHD_create_response_from_buffer(body.size(), const_cast<char*>(body.data()),
+                                                      MHD_RESPMEM_MUST_COPY);
     MHD_add_response_header(r, "Content-Type", type);
     MHD_add_response_header(r, "Cache-Control", "no-store");
     for (const auto& [name, value] : headers) MHD_add_response_header(r, name, value.c_str());
     return send(c, req, status, r, body.size());
   }
 
-  MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body, Headers headers = {}) {
+  MHD_Result sendJson(MHD_Connection* c, Request& req, unsigned status, const Json& body,
+                      Headers headers = {}) {
     return sendText(c, req, status, dumpJson(body) + "\n", "application/json", headers);
   }
 
-  MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message, Headers headers = {}) {
+  MHD_Result sendError(MHD_Connection* c, Request& req, unsigned status, const std::string& message,
+                       Headers headers = {}) {
     // Clients see files named under the root and the inputs, as they name them.
     const std::string shown = relativeTo(relativeTo(message, config.root), config.inputs);
     return sendJson(c, req, status, Json{{"error", shown}, {"status", status}}, headers);
   }
 
   MHD_Result sendViewer(MHD_Connection* c, Request& req, const ViewerReply& reply) {
-    if (reply.failure) return sendError(c, req, httpStatus(reply.failure->kind), reply.failure->message);
-    MHD_Response* r = MHD_create_response_from_buffer(reply.body.size(), const_cast<char*>(reply.body.data()), MHD_RESPMEM_MUST_COPY);
+    if (reply.failure)
+      return sendError(c, req, httpStatus(reply.failure->kind), reply.failure->message);
+    MHD_Response* r = MHD_create_response_from_buffer(
+        reply.body.size(), const_cast<char*>(reply.body.data()), MHD_RESPMEM_MUST_COPY);
     MHD_add_response_header(r, "Content-Type", reply.contentType.c_str());
-    for (const auto& [name, value] : reply.headers) MHD_add_response_header(r, name.c_str(), value.c_str());
+    for (const auto& [name, value] : reply.headers)
+      MHD_add_response_header(r, name.c_str(), value.c_str());
     return send(c, req, MHD_HTTP_OK, r, reply.body.size());
   }
 
   // --- routes ------------------------------------------------------------------
 
-  MHD_Result handle(MHD_Connection* c, const std::string& url, const std::string& method, Request& req) {
+  MHD_Result handle(MHD_Connection* c, const std::string& url, const std::string& method,
+                    Request& req) {
     if (method == "OPTIONS") {
       req.route = "OPTIONS";
       MHD_Response* r = MHD_create_response_from_buffer(0, nullptr, MHD_RESPMEM_PERSISTENT);
-      MHD_add_response_header(r, "Access-Control-Allow-Methods", "GET, HEAD, POST, DELETE, OPTIONS");
-      MHD_add_response_header(r, "Access-Control-Allow-Headers", "Authorization, Content-Type, Range, If-None-Match, If-Modified-Since, If-Range");
+      MHD_add_response_header(r, "Access-Control-Allow-Methods",
+                              "GET, HEAD, POST, DELETE, OPTIONS");
+      MHD_add_response_header(
+          r, "Access-Control-Allow-Headers",
+          "Authorization, Content-Type, Range, If-None-Match, If-Modified-Since, If-Range");
       MHD_add_response_header(r, "Access-Control-Max-Age", "86400");
       return send(c, req, MHD_HTTP_NO_CONTENT, r, 0);
     }
@@ -301,7 +346,8 @@ struct Server::State {
       return false;
     };
     auto notAllowed = [&](const char* allow) {
-      return sendError(c, req, MHD_HTTP_METHOD_NOT_ALLOWED, "method " + method + " is not allowed here", {{"Allow", allow}});
+      return sendError(c, req, MHD_HTTP_METHOD_NOT_ALLOWED,
+                       "method " + method + " is not allowed here", {{"Allow", allow}});
     };
     if (url == "/healthz") {
       req.route = "/healthz";
@@ -331,7 +377,8 @@ struct Server::State {
     if (url.rfind("/v1/dags/", 0) == 0) {
       std::string rest = url.substr(9);
       std::string suffix;
-      if (const size_t slash = rest.find('/'); slash != std::string::npos) suffix = rest.substr(slash), rest = rest.substr(0, slash);
+      if (const size_t slash = rest.find('/'); slash != std::string::npos)
+        suffix = rest.substr(slash), rest = rest.substr(0, slash);
       if (suffix.empty()) {
         req.route = "/v1/dags/{id}";
         if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
@@ -344,14 +391,19 @@ struct Server::State {
       } else {
         return sendError(c, req, MHD_HTTP_NOT_FOUND, "no such resource");
       }
-      if (!isValidId(rest)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
+      if (!isValidId(rest))
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
       Failure failure;
       const auto dag = catalog.find(rest, &failure);
       if (!dag) {
-        const std::string shown = failure.kind == FailureKind::NotFound ? "no DAG " + rest : "the DAG " + rest + " is not valid: " + failure.message;
+        const std::string shown = failure.kind == FailureKind::NotFound
+                                      ? "no DAG " + rest
+                                      : "the DAG " + rest + " is not valid: " + failure.message;
         return sendError(c, req, httpStatus(failure.kind), shown);
       }
-      if (suffix == "/meta") return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
+      if (suffix == "/meta")
+        return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
       if (suffix == "/preview.png") return preview(c, req, *dag);
       return serveFile(c, req, *dag);
     }
@@ -372,7 +424,8 @@ struct Server::State {
       if (method == "DELETE" && !authorized(c)) return unauthorized(c, req);
       const std::string id = url.substr(11);
       if (!isValidId(id)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "not a valid build id");
-      if (method == "DELETE" && !jobs.cancel(id)) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
+      if (method == "DELETE" && !jobs.cancel(id))
+        return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
       const auto job = jobs.status(id);
       if (!job) return sendError(c, req, MHD_HTTP_NOT_FOUND, "no build " + id);
       return sendJson(c, req, MHD_HTTP_OK, jobJson(*job));
@@ -405,14 +458,17 @@ struct Server::State {
     // Without a token a browser page on any origin could start builds
     // (a POST of text/plain needs no preflight): refuse writes that a
     // browser sent, i.e. that carry an Origin header.
-    if (config.token.empty()) return MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin") == nullptr;
+    if (config.token.empty())
+      return MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Origin") == nullptr;
     const char* header = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
     return header && http::bearerTokenMatches(header, config.token);
   }
 
   MHD_Result unauthorized(MHD_Connection* c, Request& req) {
     return sendError(c, req, MHD_HTTP_UNAUTHORIZED,
-                     config.token.empty() ? "builds from a browser need the server to run with --token-file" : "a bearer token is needed to build",
+                     config.token.empty()
+                         ? "builds from a browser need the server to run with --token-file"
+                         : "a bearer token is needed to build",
                      {{"WWW-Authenticate", "Bearer"}});
   }
 
@@ -429,7 +485,8 @@ struct Server::State {
     auto headers = [&](MHD_Response* r) {
       MHD_add_response_header(r, "ETag", etag.c_str());
       MHD_add_response_header(r, "Last-Modified", lastModified.c_str());
-      MHD_add_response_header(r, "Cache-Control", "public, no-cache");  // cache, but revalidate: ids can be rebuilt
+      MHD_add_response_header(r, "Cache-Control",
+                              "public, no-cache");  // cache, but revalidate: ids can be rebuilt
       MHD_add_response_header(r, "Accept-Ranges", "bytes");
     };
     http::Preconditions conditions;
@@ -438,7 +495,8 @@ struct Server::State {
         c, MHD_HEADER_KIND,
         [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
           auto& list = static_cast<http::Preconditions*>(cls)->ifNoneMatch;
-          if (strcasecmp(key, "If-None-Match") == 0) list = (list ? *list + ", " : std::string()) + (value ? value : "");
+          if (strcasecmp(key, "If-None-Match") == 0)
+            list = (list ? *list + ", " : std::string()) + (value ? value : "");
           return MHD_YES;
         },
         &conditions);
@@ -467,8 +525,10 @@ struct Server::State {
     const auto ranges = http::parseRanges(*conditions.range, dag.bytes, why);
     if (!ranges || ranges->empty()) {
       const unsigned status = ranges ? MHD_HTTP_RANGE_NOT_SATISFIABLE : MHD_HTTP_BAD_REQUEST;
-      return sendError(c, req, status, ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
-                       {{"Content-Range", http::unsatisfiedRange(dag.bytes)}});
+      return sendError(
+          c, req, status,
+          ranges ? "no range lies inside the file (" + std::to_string(dag.bytes) + " bytes)" : why,
+          {{"Content-Range", http::unsatisfiedRange(dag.bytes)}});
     }
     if (ranges->size() == 1) {
       const http::ByteRange& b = ranges->front();
@@ -486,7 +546,8 @@ struct Server::State {
         }
       } else {
         const int fd = ownDescriptor();
-        if (fd < 0) return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
+        if (fd < 0)
+          return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "out of file descriptors");
         r = MHD_create_response_from_fd_at_offset64(length, fd, b.first);
       }
       MHD_add_response_header(r, "Content-Type", "application/octet-stream");
@@ -495,7 +556,8 @@ struct Server::State {
       return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, length);
     }
     // Several ranges: multipart/byteranges.
-    http::MultipartBody body = http::multipartByteranges(*ranges, dag.bytes, "svodag-" + dag.checksum);
+    http::MultipartBody body =
+        http::multipartByteranges(*ranges, dag.bytes, "svodag-" + dag.checksum);
     auto* reader = new MultipartReader;
     reader->fd = ownDescriptor();
     if (reader->fd < 0) {
@@ -505,7 +567,8 @@ struct Server::State {
     reader->body = std::move(body);
     const uint64_t total = reader->body.bytes;
     const std::string type = reader->body.contentType;
-    MHD_Response* r = MHD_create_response_from_callback(total, 64 * 1024, &readMultipart, reader, &freeMultipart);
+    MHD_Response* r =
+        MHD_create_response_from_callback(total, 64 * 1024, &readMultipart, reader, &freeMultipart);
     MHD_add_response_header(r, "Content-Type", type.c_str());
     headers(r);
     return send(c, req, MHD_HTTP_PARTIAL_CONTENT, r, total);
@@ -533,10 +596,12 @@ struct Server::State {
       cached.push_back({entry.last_write_time(e), bytes, entry.path().string()});
       total += bytes;
     }
-    std::sort(cached.begin(), cached.end(), [](const Cached& a, const Cached& b) { return a.written < b.written; });
+    std::sort(cached.begin(), cached.end(),
+              [](const Cached& a, const Cached& b) { return a.written < b.written; });
     size_t count = cached.size();
     for (const Cached& old : cached) {
-      if (count <= size_t(std::max(1, config.maxPreviewFiles)) && total <= config.maxPreviewBytes) break;
+      if (count <= size_t(std::max(1, config.maxPreviewFiles)) && total <= config.maxPreviewBytes)
+        break;
       if (old.path == keep) continue;
       std::error_code e;
       if (std::filesystem::remove(old.path, e)) --count, total -= old.bytes;
@@ -561,12 +626,17 @@ struct Server::State {
           const double x = std::strtod(v.c_str(), &end);
           const bool number = !v.empty() && end && *end == 0 && std::isfinite(x);
           if (k == "width" || k == "height") {
-            if (!number || x != std::floor(x) || x < 1 || x > 4096) *a->bad = k + " must be a whole number 1..4096";
-            else *(k == "width" ? a->width : a->height) = int(x);
+            if (!number || x != std::floor(x) || x < 1 || x > 4096)
+              *a->bad = k + " must be a whole number 1..4096";
+            else
+              *(k == "width" ? a->width : a->height) = int(x);
           } else if (k == "azimuth" || k == "elevation") {
             const double limit = k == "azimuth" ? 360 : 90;
-            if (!number || x < -limit || x > limit) *a->bad = k + " must be a number in -" + std::to_string(int(limit)) + ".." + std::to_string(int(limit));
-            else *(k == "azimuth" ? a->azimuth : a->elevation) = x;
+            if (!number || x < -limit || x > limit)
+              *a->bad = k + " must be a number in -" + std::to_string(int(limit)) + ".." +
+                        std::to_string(int(limit));
+            else
+              *(k == "azimuth" ? a->azimuth : a->elevation) = x;
           } else {
             *a->bad = "unknown parameter " + k;
           }
@@ -575,10 +645,12 @@ struct Server::State {
         &args);
     if (!bad.empty()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, bad);
     if (int64_t(width) * height > config.maxPreviewPixels)
-      return sendError(c, req, MHD_HTTP_BAD_REQUEST, "at most " + std::to_string(config.maxPreviewPixels) + " pixels");
+      return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                       "at most " + std::to_string(config.maxPreviewPixels) + " pixels");
     // Cached per DAG checksum and parameters: a rebuilt DAG gets new pictures.
     char name[160];
-    std::snprintf(name, sizeof name, "%s-%dx%d-%g-%g.png", dag.checksum.c_str(), width, height, azimuth, elevation);
+    std::snprintf(name, sizeof name, "%s-%dx%d-%g-%g.png", dag.checksum.c_str(), width, height,
+                  azimuth, elevation);
     const std::string dir = config.root + "/.svodag-serve/previews";
     const std::string path = dir + "/" + name;
     if (!std::filesystem::exists(path)) {
@@ -586,7 +658,8 @@ struct Server::State {
       // is told to come back.
       std::unique_lock lock(previewMutex, std::try_to_lock);
       if (!lock.owns_lock()) {
-        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "another preview is being rendered; try again in a second",
+        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                         "another preview is being rendered; try again in a second",
                          {{"Retry-After", "1"}});
       }
       if (!std::filesystem::exists(path)) {
@@ -597,7 +670,8 @@ struct Server::State {
           // which validates it again as it is read.
           crashPoint("preview-render");  // tests change the file here
           const std::string rendering = dir + "/.rendering-" + std::to_string(::getpid()) + ".png";
-          const RenderOutcome outcome = renderInChild(config, dag, width, height, azimuth, elevation, rendering);
+          const RenderOutcome outcome =
+              renderInChild(config, dag, width, height, azimuth, elevation, rendering);
           if (outcome.kind != RenderOutcome::Done) {
             std::error_code ignored;
             std::filesystem::remove(rendering, ignored);
@@ -605,8 +679,10 @@ struct Server::State {
           // Changed in place since the catalogue validated it: its picture
           // must not be cached under the checksum of the bytes it replaced.
           if (outcome.kind == RenderOutcome::Changed)
-            return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the DAG " + dag.id + " changed while its preview was rendered; try again",
-                             {{"Retry-After", "1"}});
+            return sendError(
+                c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                "the DAG " + dag.id + " changed while its preview was rendered; try again",
+                {{"Retry-After", "1"}});
           if (outcome.kind != RenderOutcome::Done)
             return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: " + outcome.message);
           std::filesystem::rename(rendering, path);
@@ -614,17 +690,20 @@ struct Server::State {
           previewSteps += outcome.steps;
           prunePreviews(dir, path);
         } catch (const std::exception& e) {
-          return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, std::string("preview: ") + e.what());
+          return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR,
+                           std::string("preview: ") + e.what());
         }
       }
     }
     const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     struct stat st;
     if (fd < 0 && errno == ENOENT)  // pruned since it was looked for
-      return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE, "the preview was just evicted; try again", {{"Retry-After", "1"}});
+      return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                       "the preview was just evicted; try again", {{"Retry-After", "1"}});
     if (fd < 0 || ::fstat(fd, &st) != 0) {
       if (fd >= 0) ::close(fd);
-      return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: cannot read the cached picture");
+      return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR,
+                       "preview: cannot read the cached picture");
     }
     MHD_Response* r = MHD_create_response_from_fd64(uint64_t(st.st_size), fd);
     MHD_add_response_header(r, "Content-Type", "image/png");
@@ -639,17 +718,20 @@ struct Server::State {
   std::optional<std::string> readParameters(const Json& j, BuildRequest& r) {
     static const char* known[] = {"input", "depth", "mode", "fill", "format"};
     for (const auto& [k, v] : j.items()) {
-      if (std::find_if(std::begin(known), std::end(known), [&](const char* n) { return k == n; }) == std::end(known))
+      if (std::find_if(std::begin(known), std::end(known), [&](const char* n) { return k == n; }) ==
+          std::end(known))
         return "unknown parameter \"" + k + "\"";
     }
     if (j.contains("depth")) {
-      if (!j["depth"].is_number_integer() || j["depth"].get<int64_t>() < 3 || j["depth"].get<int64_t>() > 20)
+      if (!j["depth"].is_number_integer() || j["depth"].get<int64_t>() < 3 ||
+          j["depth"].get<int64_t>() > 20)
         return std::string("depth must be a whole number 3..20");
       r.depth = j["depth"].get<int>();
     }
     if (j.contains("mode")) {
       const std::string m = j["mode"].is_string() ? j["mode"].get<std::string>() : "";
-      if (m != "conservative" && m != "thin" && m != "sample" && m != "exact") return std::string("mode must be conservative, thin, sample or exact");
+      if (m != "conservative" && m != "thin" && m != "sample" && m != "exact")
+        return std::string("mode must be conservative, thin, sample or exact");
       r.mode = m;
     }
     if (j.contains("fill")) {
@@ -663,27 +745,38 @@ struct Server::State {
   MHD_Result startBuild(MHD_Connection* c, Request& req) {
     if (req.tooLarge) {
       if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath);
-      return sendError(c, req, MHD_HTTP_CONTENT_TOO_LARGE, "the body is larger than " + std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
+      return sendError(c, req, MHD_HTTP_CONTENT_TOO_LARGE,
+                       "the body is larger than " +
+                           std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
     }
     BuildRequest build;
     if (!req.upload) {
       const Json j = Json::parse(req.body, nullptr, false);
-      if (j.is_discarded() || !j.is_object()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "the body is not a JSON object");
+      if (j.is_discarded() || !j.is_object())
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST, "the body is not a JSON object");
       if (auto bad = readParameters(j, build)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, *bad);
-      if (j.contains("format")) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "format is for uploads");
-      if (!j.contains("input") || !j["input"].is_string()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "input must be the path of a mesh under --inputs");
-      if (config.inputs.empty()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "this server builds from uploads only (no --inputs)");
+      if (j.contains("format"))
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST, "format is for uploads");
+      if (!j.contains("input") || !j["input"].is_string())
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         "input must be the path of a mesh under --inputs");
+      if (config.inputs.empty())
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         "this server builds from uploads only (no --inputs)");
       const std::string input = j["input"];
-      if (input.find('\0') != std::string::npos) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "NUL in the input path");
+      if (input.find('\0') != std::string::npos)
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST, "NUL in the input path");
       const ResolvedPath resolved = resolveUnder(config.inputs, input);
       if (resolved.path.empty())
-        return sendError(c, req, httpStatus(resolved.kind), "input \"" + input + "\": " + resolved.error);
+        return sendError(c, req, httpStatus(resolved.kind),
+                         "input \"" + input + "\": " + resolved.error);
       build.inputPath = resolved.path;
       build.inputName = input;
     } else {
       if (req.writeFailed) {
         std::filesystem::remove(req.uploadPath);
-        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload (disk full?)");
+        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                         "cannot store the upload (disk full?)");
       }
       Json j = Json::object();
       std::string bad;
@@ -699,8 +792,10 @@ struct Server::State {
             if (k == "depth") {
               char* end = nullptr;
               const long x = std::strtol(v.c_str(), &end, 10);
-              if (v.empty() || *end != 0) *a->bad = "depth must be a whole number 3..20";
-              else (*a->j)[k] = x;
+              if (v.empty() || *end != 0)
+                *a->bad = "depth must be a whole number 3..20";
+              else
+                (*a->j)[k] = x;
             } else {
               (*a->j)[k] = v;
             }
@@ -712,11 +807,14 @@ struct Server::State {
         return sendError(c, req, status, message);
       };
       if (!bad.empty()) return fail(MHD_HTTP_BAD_REQUEST, bad);
-      if (j.contains("input")) return fail(MHD_HTTP_BAD_REQUEST, "input is for builds from --inputs (a JSON body)");
+      if (j.contains("input"))
+        return fail(MHD_HTTP_BAD_REQUEST, "input is for builds from --inputs (a JSON body)");
       if (auto problem = readParameters(j, build)) return fail(MHD_HTTP_BAD_REQUEST, *problem);
       const std::string format = j.contains("format") ? j["format"].get<std::string>() : "";
-      if (format != "ply" && format != "obj" && format != "stl" && format != "off" && format != "drc")
-        return fail(MHD_HTTP_BAD_REQUEST, "format must be ply, obj, stl, off or drc (the upload's mesh format)");
+      if (format != "ply" && format != "obj" && format != "stl" && format != "off" &&
+          format != "drc")
+        return fail(MHD_HTTP_BAD_REQUEST,
+                    "format must be ply, obj, stl, off or drc (the upload's mesh format)");
       if (req.received == 0) return fail(MHD_HTTP_BAD_REQUEST, "the upload is empty");
       // The build reads the format from the extension.
       const std::string named = req.uploadPath + "." + format;
@@ -733,12 +831,15 @@ struct Server::State {
     }
     const std::string& id = *submitted;
     const std::string location = "/v1/builds/" + id;
-    return sendJson(c, req, MHD_HTTP_ACCEPTED, Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}}, {{"Location", location}});
+    return sendJson(c, req, MHD_HTTP_ACCEPTED,
+                    Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}},
+                    {{"Location", location}});
   }
 
   MHD_Result queueFull(MHD_Connection* c, Request& req) {
     return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
-                     "too many builds are waiting to run (--max-queued " + std::to_string(jobs.maxQueued()) + "); try again later",
+                     "too many builds are waiting to run (--max-queued " +
+                         std::to_string(jobs.maxQueued()) + "); try again later",
                      {{"Retry-After", "60"}});
   }
 
@@ -774,31 +875,46 @@ struct Server::State {
 
   std::string metrics() {
     std::string out;
-    out += "# HELP svodag_http_requests_total HTTP requests by route and status.\n# TYPE svodag_http_requests_total counter\n";
+    out +=
+        "# HELP svodag_http_requests_total HTTP requests by route and status.\n# TYPE "
+        "svodag_http_requests_total counter\n";
     {
       std::lock_guard lock(metricsMutex);
       for (const auto& [key, count] : requests)
-        out += "svodag_http_requests_total{route=\"" + key.first + "\",status=\"" + std::to_string(key.second) + "\"} " + std::to_string(count) + "\n";
+        out += "svodag_http_requests_total{route=\"" + key.first + "\",status=\"" +
+               std::to_string(key.second) + "\"} " + std::to_string(count) + "\n";
     }
-    out += "# HELP svodag_http_response_bytes_total Body bytes of the responses sent in full.\n# TYPE svodag_http_response_bytes_total counter\n";
+    out +=
+        "# HELP svodag_http_response_bytes_total Body bytes of the responses sent in full.\n# TYPE "
+        "svodag_http_response_bytes_total counter\n";
     out += "svodag_http_response_bytes_total " + std::to_string(bytesSent.load()) + "\n";
-    out += "# HELP svodag_preview_rays_total Rays the rendered previews traced.\n# TYPE svodag_preview_rays_total counter\n";
+    out +=
+        "# HELP svodag_preview_rays_total Rays the rendered previews traced.\n# TYPE "
+        "svodag_preview_rays_total counter\n";
     out += "svodag_preview_rays_total " + std::to_string(previewRays.load()) + "\n";
-    out += "# HELP svodag_preview_steps_total Traversal steps of those rays (their cost).\n# TYPE svodag_preview_steps_total counter\n";
+    out +=
+        "# HELP svodag_preview_steps_total Traversal steps of those rays (their cost).\n# TYPE "
+        "svodag_preview_steps_total counter\n";
     out += "svodag_preview_steps_total " + std::to_string(previewSteps.load()) + "\n";
     out += "# HELP svodag_builds Builds by state.\n# TYPE svodag_builds gauge\n";
-    for (const auto& [state, count] : jobs.countsByState()) out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
+    for (const auto& [state, count] : jobs.countsByState())
+      out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
     const JobRunner::Durations d = jobs.durations();
-    out += "# HELP svodag_build_duration_seconds Wall time of the builds this server finished.\n# TYPE svodag_build_duration_seconds histogram\n";
+    out +=
+        "# HELP svodag_build_duration_seconds Wall time of the builds this server finished.\n# "
+        "TYPE svodag_build_duration_seconds histogram\n";
     for (size_t b = 0; b < d.bounds.size(); ++b) {
       char le[32];
       std::snprintf(le, sizeof le, "%g", d.bounds[b]);
-      out += "svodag_build_duration_seconds_bucket{le=\"" + std::string(le) + "\"} " + std::to_string(d.counts[b]) + "\n";
+      out += "svodag_build_duration_seconds_bucket{le=\"" + std::string(le) + "\"} " +
+             std::to_string(d.counts[b]) + "\n";
     }
-    out += "svodag_build_duration_seconds_bucket{le=\"+Inf\"} " + std::to_string(d.counts.back()) + "\n";
+    out += "svodag_build_duration_seconds_bucket{le=\"+Inf\"} " + std::to_string(d.counts.back()) +
+           "\n";
     char sum[64];
     std::snprintf(sum, sizeof sum, "%.6f", d.sum);
-    out += "svodag_build_duration_seconds_sum " + std::string(sum) + "\nsvodag_build_duration_seconds_count " + std::to_string(d.count) + "\n";
+    out += "svodag_build_duration_seconds_sum " + std::string(sum) +
+           "\nsvodag_build_duration_seconds_count " + std::to_string(d.count) + "\n";
     return out;
   }
 
@@ -825,8 +941,12 @@ struct Server::State {
     if (!connection) return;
     std::lock_guard lock(connectionsMutex);
     connection->answering = phase == Phase::Answering;
-    if (phase == Phase::Headers) connection->deadline = std::chrono::steady_clock::now() + std::chrono::seconds(config.headerTimeoutSeconds);
-    if (phase == Phase::Body) connection->deadline += std::chrono::seconds(config.requestTimeoutSeconds - config.headerTimeoutSeconds);
+    if (phase == Phase::Headers)
+      connection->deadline =
+          std::chrono::steady_clock::now() + std::chrono::seconds(config.headerTimeoutSeconds);
+    if (phase == Phase::Body)
+      connection->deadline +=
+          std::chrono::seconds(config.requestTimeoutSeconds - config.headerTimeoutSeconds);
   }
 
   // Closes the connections whose request is overdue. shutdown(), not
@@ -837,14 +957,17 @@ struct Server::State {
     while (!stopWatchdog.wait_for(lock, std::chrono::milliseconds(200), [&] { return stopping; })) {
       const auto now = std::chrono::steady_clock::now();
       for (Connection* connection : connections)
-        if (!connection->answering && connection->deadline < now) ::shutdown(connection->fd, SHUT_RDWR);
+        if (!connection->answering && connection->deadline < now)
+          ::shutdown(connection->fd, SHUT_RDWR);
     }
   }
 
-  static void notifyConnection(void* cls, MHD_Connection* c, void** socketContext, MHD_ConnectionNotificationCode code) {
+  static void notifyConnection(void* cls, MHD_Connection* c, void** socketContext,
+                               MHD_ConnectionNotificationCode code) {
     auto* self = static_cast<State*>(cls);
     if (code == MHD_CONNECTION_NOTIFY_STARTED) {
-      const MHD_ConnectionInfo* info = MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+      const MHD_ConnectionInfo* info =
+          MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
       if (!info) return;
       auto* connection = new Connection;
       connection->fd = info->connect_fd;
@@ -866,24 +989,29 @@ struct Server::State {
   // byte is read: a refusal here closes the connection (the framing of what
   // follows cannot be trusted).
   std::optional<http::Refusal> refuseMessage(MHD_Connection* c, const char* version) {
-    const MHD_ConnectionInfo* size = MHD_get_connection_info(c, MHD_CONNECTION_INFO_REQUEST_HEADER_SIZE);
+    const MHD_ConnectionInfo* size =
+        MHD_get_connection_info(c, MHD_CONNECTION_INFO_REQUEST_HEADER_SIZE);
     if (size && size->header_size > config.maxRequestHeaderBytes)
       return http::Refusal{MHD_HTTP_REQUEST_HEADER_FIELDS_TOO_LARGE,
-                           "the request line and headers exceed " + std::to_string(config.maxRequestHeaderBytes) + " bytes"};
+                           "the request line and headers exceed " +
+                               std::to_string(config.maxRequestHeaderBytes) + " bytes"};
     http::HeaderList headers;
     // With their sizes: a NUL inside a value must not cut it short here.
     MHD_get_connection_values_n(
         c, MHD_HEADER_KIND,
-        [](void* cls, MHD_ValueKind, const char* key, size_t keySize, const char* value, size_t valueSize) -> MHD_Result {
-          static_cast<http::HeaderList*>(cls)->emplace_back(std::string(key, keySize), value ? std::string(value, valueSize) : "");
+        [](void* cls, MHD_ValueKind, const char* key, size_t keySize, const char* value,
+           size_t valueSize) -> MHD_Result {
+          static_cast<http::HeaderList*>(cls)->emplace_back(
+              std::string(key, keySize), value ? std::string(value, valueSize) : "");
           return MHD_YES;
         },
         &headers);
     return http::checkFraming(headers, version ? version : "");
   }
 
-  static MHD_Result access(void* cls, MHD_Connection* c, const char* url, const char* method, const char* version, const char* uploadData,
-                           size_t* uploadSize, void** context) {
+  static MHD_Result access(void* cls, MHD_Connection* c, const char* url, const char* method,
+                           const char* version, const char* uploadData, size_t* uploadSize,
+                           void** context) {
     auto* self = static_cast<State*>(cls);
     auto* req = static_cast<Request*>(*context);
     const std::string m = method;
@@ -893,27 +1021,33 @@ struct Server::State {
       *context = req;
       self->enter(connectionOf(c), Phase::Body);
       if (auto refusal = self->refuseMessage(c, version))
-        return self->sendError(c, *req, refusal->status, refusal->message, {{"Connection", "close"}});
+        return self->sendError(c, *req, refusal->status, refusal->message,
+                               {{"Connection", "close"}});
       if (m == "POST" && (path == "/v1/builds" || path == "/v1/builds/")) {
         if (!self->authorized(c)) return self->unauthorized(c, *req);
         // Before the body: a refused build stores no upload. Uploads still
         // arriving count too, or as many as there are connections would.
-        if (self->jobs.queued() + size_t(self->uploadsArriving.load()) >= size_t(std::max(0, self->jobs.maxQueued())))
+        if (self->jobs.queued() + size_t(self->uploadsArriving.load()) >=
+            size_t(std::max(0, self->jobs.maxQueued())))
           return self->queueFull(c, *req);
         const char* type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
         req->upload = !(type && http::isMediaType(type, "application/json"));
         // A declared length over the limit is refused before a byte is read.
-        if (const char* length = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length")) {
+        if (const char* length =
+                MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Length")) {
           const uint64_t limit = req->upload ? self->config.maxUploadBytes : 65536;
           const auto n = http::contentLength(length);
           if (n && *n > limit)
-            return self->sendError(c, *req, MHD_HTTP_CONTENT_TOO_LARGE, "the body is larger than " + std::to_string(limit) + " bytes");
+            return self->sendError(c, *req, MHD_HTTP_CONTENT_TOO_LARGE,
+                                   "the body is larger than " + std::to_string(limit) + " bytes");
         }
         if (req->upload) {
           const std::string dir = self->config.root + "/.uploads";
           std::string path = dir + "/upload-XXXXXX";
           const int fd = ::mkostemp(path.data(), O_CLOEXEC);  // not inherited by the builds
-          if (fd < 0) return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
+          if (fd < 0)
+            return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                                   "cannot store the upload");
           req->uploadFd = fd;
           ++self->uploadsArriving;
           req->arriving = &self->uploadsArriving;
@@ -989,7 +1123,8 @@ static int listenOn(const ServerConfig& config) {
     throw Error(ErrorKind::Usage, "--host " + config.host + ": not an IPv4 address");
   const std::string where = config.host + ":" + std::to_string(config.port);
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-  if (fd < 0) throw Error(ErrorKind::Io, "cannot open a socket: " + std::string(std::strerror(errno)));
+  if (fd < 0)
+    throw Error(ErrorKind::Io, "cannot open a socket: " + std::string(std::strerror(errno)));
   const int one = 1;
   // SO_REUSEADDR lets a restarted server bind past its old connections in
   // TIME_WAIT; on Linux it never lets two servers listen on one port.
@@ -999,11 +1134,14 @@ static int listenOn(const ServerConfig& config) {
     ::close(fd);
     throw Error(ErrorKind::Io, "--reuse-port: " + std::string(std::strerror(e)));
   }
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 || ::listen(fd, SOMAXCONN) != 0) {
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
+      ::listen(fd, SOMAXCONN) != 0) {
     const int e = errno;
     ::close(fd);
     if (e == EADDRINUSE)
-      throw Error(ErrorKind::Io, "cannot listen on " + where + ": address in use (another server listens there; --reuse-port shares the port on purpose)");
+      throw Error(ErrorKind::Io, "cannot listen on " + where +
+                                     ": address in use (another server listens there; --reuse-port "
+                                     "shares the port on purpose)");
     throw Error(ErrorKind::Io, "cannot listen on " + where + ": " + std::strerror(e));
   }
   return fd;
@@ -1013,17 +1151,22 @@ void Server::start() {
   State& s = *state_;
   const int fd = listenOn(s.config);
   s.daemon = MHD_start_daemon(
-      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, 0, nullptr, nullptr, &State::access, &s, MHD_OPTION_LISTEN_SOCKET, fd,
-      MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)), MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections),
-      MHD_OPTION_PER_IP_CONNECTION_LIMIT, unsigned(std::max(1, s.config.maxConnectionsPerIp)), MHD_OPTION_CONNECTION_TIMEOUT,
+      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, 0, nullptr, nullptr,
+      &State::access, &s, MHD_OPTION_LISTEN_SOCKET, fd, MHD_OPTION_THREAD_POOL_SIZE,
+      unsigned(std::max(1, s.config.threads)), MHD_OPTION_CONNECTION_LIMIT,
+      unsigned(s.config.maxConnections), MHD_OPTION_PER_IP_CONNECTION_LIMIT,
+      unsigned(std::max(1, s.config.maxConnectionsPerIp)), MHD_OPTION_CONNECTION_TIMEOUT,
       unsigned(s.config.timeoutSeconds),
       // Room for the request's headers and the response's; past the limit
       // refuseMessage says 431, far past it libmicrohttpd does.
-      MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(2 * s.config.maxRequestHeaderBytes + 16384), MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s,
-      MHD_OPTION_NOTIFY_CONNECTION, &State::notifyConnection, &s, MHD_OPTION_UNESCAPE_CALLBACK, &unescape, nullptr, MHD_OPTION_END);
+      MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(2 * s.config.maxRequestHeaderBytes + 16384),
+      MHD_OPTION_NOTIFY_COMPLETED, &State::done, &s, MHD_OPTION_NOTIFY_CONNECTION,
+      &State::notifyConnection, &s, MHD_OPTION_UNESCAPE_CALLBACK, &unescape, nullptr,
+      MHD_OPTION_END);
   if (!s.daemon) {
     ::close(fd);
-    throw Error(ErrorKind::Io, "cannot serve on " + s.config.host + ":" + std::to_string(s.config.port));
+    throw Error(ErrorKind::Io,
+                "cannot serve on " + s.config.host + ":" + std::to_string(s.config.port));
   }
   const MHD_DaemonInfo* info = MHD_get_daemon_info(s.daemon, MHD_DAEMON_INFO_BIND_PORT);
   s.port = info ? int(info->port) : s.config.port;
