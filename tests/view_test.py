@@ -58,6 +58,14 @@ class Counter:
     release = threading.Event()
 
 
+class Hostile:
+    # What the proxy does to the page's requests for a hostile case: None
+    # (nothing), or a function (path, range, status, headers, body) -> body.
+    alter = None
+    stall = False  # requests for the DAG's bytes wait for `unstall`
+    unstall = threading.Event()
+
+
 class Proxy(http.server.BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
 
@@ -81,12 +89,16 @@ class Proxy(http.server.BaseHTTPRequestHandler):
                 Counter.holding = over
             if over:
                 Counter.release.wait()
+        if is_dag and Hostile.stall:
+            Hostile.unstall.wait()
         headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection", "keep-alive")}
         connection = http.client.HTTPConnection(upstream.hostname, upstream.port, timeout=60)
         connection.request(method, self.path, headers=headers)
         response = connection.getresponse()
         body = response.read()
         connection.close()
+        if Hostile.alter:
+            body = Hostile.alter(urllib.parse.urlparse(self.path).path, wanted, body)
         if is_dag:
             with Counter.lock:
                 Counter.dag_bytes += len(body)
@@ -103,6 +115,7 @@ class Proxy(http.server.BaseHTTPRequestHandler):
 
 proxy = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Proxy)
 proxy.daemon_threads = True
+proxy.handle_error = lambda request, address: None  # a page that gave up on a held request
 threading.Thread(target=proxy.serve_forever, daemon=True).start()
 page_base = f"http://127.0.0.1:{proxy.server_address[1]}"
 
@@ -307,6 +320,114 @@ try:
     messages = driver.get_log("browser")
     if messages:
         fail("the browser's console says: " + "; ".join(m["message"] for m in messages))
-    print(f"view_test: ok ({len(Counter.requests)} requests for the DAG's bytes)")
+    print(f"view_test: {len(Counter.requests)} requests for the DAG's bytes")
+
+    # A camera in the address that 32-bit floats cannot trace (an eye its
+    # target cannot be told apart from, one or a target far past the grid):
+    # the page frames the model instead of drawing nothing.
+    cameras = [("an eye on its target", {**start, "dist": 1e-300}), ("an eye past 2^40 voxels", {**start, "dist": 1e300}),
+               ("a target past 2^40 voxels", {**start, "tx": 1e300})]
+    for number, (what, hostile) in enumerate(cameras):
+        shared = "#" + "&".join(f"{k}={v!r}" for k, v in hostile.items())
+        driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&camera={number}{shared}")
+        framed = wait_for(f"the picture of {what}", lambda s: s["done"] and len(s["frames"]) > 0
+                          and s["frames"][-1]["levels"] == s["levelCount"])
+        shown = float(hits(canvas()).mean())
+        print(f"view_test: {what}: drawn from {framed['frames'][-1]['camera']}, {shown * 100:.1f} % of the pixels hit")
+        if framed["frames"][-1]["camera"] == shared or shown < 0.05:
+            fail(f"{what}: the page drew {shown * 100:.1f} % hits from {framed['frames'][-1]['camera']}")
+
+    # Rays out of steps (24 here, 4096 by default) are magenta, never the
+    # background: a picture cut short does not pass for a whole one.
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&lod=0&steps=24{fragment}")
+    wait_for("the picture with 24 steps a ray", lambda s: s["done"] and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == s["levelCount"])
+    short = canvas()
+    magenta = (short == [255, 0, 255]).all(axis=2)
+    lost = float((~hits(short) & hits(cpu)).mean())
+    print(f"view_test: 24 steps a ray: {magenta.mean() * 100:.1f} % of the pixels out of steps, {lost * 100:.2f} % drawn as misses the CPU hits")
+    if not magenta.any() or lost > 0:
+        fail(f"rays out of steps: {magenta.mean() * 100:.1f} % magenta, {lost * 100:.2f} % hits lost to the background")
+
+    # A wheel turned past what a float holds, either way: the view stays one
+    # the shader can trace.
+    for delta in (1e6, -1e6):
+        before = driver.execute_script("return location.hash")
+        driver.execute_script(f"document.getElementById('view').dispatchEvent(new WheelEvent('wheel', {{deltaY: {delta}, cancelable: true}}))")
+        wheeled = wait_for(f"the picture after a wheel of {delta}", lambda s: s["frames"][-1]["camera"] == driver.execute_script("return location.hash"))
+        shown = float(hits(canvas()).mean())
+        print(f"view_test: a wheel of {delta:g}: {before} -> {wheeled['frames'][-1]['camera']}, {shown * 100:.1f} % of the pixels hit")
+        if shown < 0.05 or "Infinity" in wheeled["frames"][-1]["camera"] or "NaN" in wheeled["frames"][-1]["camera"]:
+            fail(f"a wheel of {delta:g} left the camera at {wheeled['frames'][-1]['camera']}, {shown * 100:.1f} % hits")
+
+    # Hostile data: each case ends with the page saying what is wrong, the
+    # stream stopped short, no level that failed its check on the GPU.
+    def hostile_meta(change):
+        def alter(path, wanted, body):
+            if path != f"/v1/dags/{dag_id}/meta":
+                return body
+            m = json.loads(body)
+            change(m)
+            return json.dumps(m).encode()
+        return alter
+
+    def garbled_word(level, word, *values):
+        # The words from `word` of level `level` replaced by `values` in whatever range holds them.
+        at = meta["levels"][level]["offset"] + 4 * word
+        def alter(path, wanted, body):
+            m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
+            if path != f"/v1/dags/{dag_id}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - 4 * len(values):
+                return body
+            i = at - int(m.group(1))
+            return body[:i] + b"".join(v.to_bytes(4, "little") for v in values) + body[i + 4 * len(values):]
+        return alter
+
+    def shift_level(m):
+        m["levels"][2]["offset"] = m["levels"][1]["offset"]
+    def drop_level(m):
+        m["levels"].pop()
+    def longer_file(m):
+        m["levels"][-1]["bytes"] += 8 * (m["bytes"] // 8 + 1)
+    cases = [
+        ("a /meta with two levels at one offset", hostile_meta(shift_level), "", "overlaps the section before it"),
+        ("a /meta with a level less", hostile_meta(drop_level), "", "levels, its depth"),
+        ("a /meta whose last level runs past the file", hostile_meta(longer_file), "", "runs past the file's"),
+        ("a reference out of range", garbled_word(1, 1, 0xFFFFFFF0), "", "refers to 4294967280, not a node of level 2"),
+        ("a reference into a node", garbled_word(1, 1, 1), "", "refers to 1, not a node of level 2"),
+        ("a child mask past 8 bits", garbled_word(2, 0, 0x1FF), "", "is not a node's child mask"),
+        ("an empty leaf", garbled_word(meta["header"]["depth"] - 2, 0, 0, 0), "", "leaf 0 is empty"),
+        ("a /meta that is no JSON", lambda path, wanted, body: b"<html>" if path.endswith("/meta") else body, "", "the /meta is not JSON"),
+        ("a /meta whose sections are no list", hostile_meta(lambda m: m.update(levels={"0": m["levels"][0]})), "",
+         "is not an object with a header and a list of sections"),
+        ("a /meta with a null section", hostile_meta(lambda m: m["levels"].append(None)), "",
+         "is not an object with a header and a list of sections"),
+        ("a /meta with a voxel size of 0", hostile_meta(lambda m: m["header"].update(voxel_size=0)), "", "is not three finite numbers"),
+        ("a /meta with an origin of two numbers", hostile_meta(lambda m: m["header"].update(origin=[0, 0])), "",
+         "is not three finite numbers"),
+        ("a /meta of another build (its checksum)", hostile_meta(lambda m: m.update(checksum="0" * len(m["checksum"]))), "",
+         "the DAG changed on the server while it streamed"),
+        ("a range cut short", lambda path, wanted, body: body[:-100] if wanted and path == f"/v1/dags/{dag_id}" else body, "",
+         "the range ended after"),
+        ("a server that stalls", None, "&stall=1", "the server sent nothing for 1 s"),
+    ]
+    for number, (what, alter, extra, expected) in enumerate(cases):
+        Hostile.alter, Hostile.stall = alter, alter is None
+        # A query of its own: the same address again would only move to its fragment.
+        driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&case={number}{extra}{fragment}")
+        deadline = time.time() + 120
+        while time.time() < deadline and not (state() or {}).get("error"):
+            time.sleep(0.05)
+        s = state() or {}
+        if not s.get("error"):
+            fail(f"{what}: the page says nothing: {json.dumps(s)[:400]}")
+        shown = driver.find_element("id", "status").text
+        if expected not in s["error"] or shown != s["error"] or s["done"]:
+            fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
+        print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
+    Hostile.alter, Hostile.stall = None, False
+    Hostile.unstall.set()
+    unexpected = [m["message"] for m in driver.get_log("browser") if "svodag viewer: " not in m["message"]]
+    if unexpected:
+        fail("the browser's console says: " + "; ".join(unexpected))
+    print(f"view_test: ok")
 finally:
     driver.quit()
