@@ -348,6 +348,18 @@ try:
     if not magenta.any() or lost > 0:
         fail(f"rays out of steps: {magenta.mean() * 100:.1f} % magenta, {lost * 100:.2f} % hits lost to the background")
 
+    # A canvas asked for past 4096 pixels a side is cut to 4096 (one row
+    # here, so the frame stays quick on the software rasteriser); 1e9 x 1e9
+    # hung the renderer.
+    driver.get(f"{page_base}/view/{dag_id}?width=1e9&height=1{fragment}")
+    wait_for("the picture of a canvas 1e9 pixels wide", lambda s: s["done"] and len(s["frames"]) > 0)
+    sized = driver.execute_script("const c = document.getElementById('view'); return [c.width, c.height]")
+    print(f"view_test: a canvas asked 1e9 x 1 pixels is {sized[0]} x {sized[1]}")
+    if sized != [4096, 1]:
+        fail(f"a canvas asked 1e9 x 1 pixels came out {sized[0]} x {sized[1]}, not 4096 x 1")
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}{fragment}")
+    wait_for("the picture again", lambda s: s["done"] and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == s["levelCount"])
+
     # A wheel turned past what a float holds, either way: the view stays one
     # the shader can trace.
     for delta in (1e6, -1e6):

@@ -2,7 +2,7 @@
 // as each level arrives. Options in the query string: lod (pixels a cube may
 // span before a ray stops at it; default 1, 0: every ray to its voxel),
 // budget (MB of GPU memory for the levels; default 1024), width and height
-// (the canvas in pixels; default: the window), timing=1 (frame times, at
+// (the canvas in pixels, at most kMaxSide a side; default: the window), timing=1 (frame times, at
 // the cost of waiting for the GPU after each frame), stall (seconds the
 // server may send nothing before the page gives up; default 30), steps
 // (the steps a ray may take, at most and by default 4096: a ray out of
@@ -15,6 +15,11 @@ import { fetchRange, fetchWatched, setStallSeconds } from './stream.js';
 import { OrbitCamera } from './camera.js';
 import { Tracer } from './tracer.js';
 
+// A canvas past this many pixels a side is cut to it: a frame of 1e9 x 1e9
+// pixels (a hostile or mistyped address) would hang the browser's renderer.
+const kMaxSide = 4096;
+const side = (x) => Math.min(kMaxSide, Math.floor(x));
+
 const query = new URLSearchParams(location.search);
 const number = (key, fallback) => {
   const x = Number(query.get(key));
@@ -23,8 +28,8 @@ const number = (key, fallback) => {
 const options = {
   lod: number('lod', 1),
   budgetBytes: number('budget', 1024) * 2 ** 20,
-  width: Math.floor(number('width', 0)),
-  height: Math.floor(number('height', 0)),
+  width: side(number('width', 0)),
+  height: side(number('height', 0)),
   timing: query.get('timing') === '1',
   stallSeconds: number('stall', 30) || 30,
   maxSteps: Math.min(4096, Math.floor(number('steps', 4096))),
@@ -113,8 +118,8 @@ function sizeCanvas() {
     canvas.style.width = `${options.width / ratio}px`;
     canvas.style.height = `${options.height / ratio}px`;
   } else {
-    canvas.width = Math.max(1, Math.round(canvas.clientWidth * ratio));
-    canvas.height = Math.max(1, Math.round(canvas.clientHeight * ratio));
+    canvas.width = Math.max(1, side(Math.round(canvas.clientWidth * ratio)));
+    canvas.height = Math.max(1, side(Math.round(canvas.clientHeight * ratio)));
   }
   requestDraw();
 }
