@@ -26,7 +26,8 @@ std::string str(uint64_t v) { return std::to_string(v); }
 }  // namespace
 
 MappedFileSource::MappedFileSource(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: a FIFO is refused below instead of waiting for a writer.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
   if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
   struct stat st {};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
@@ -43,6 +44,7 @@ MappedFileSource::MappedFileSource(const std::string& path) {
 }
 
 void LevelReader::fail(const std::string& where, const std::string& fault) const {
+  source_->throwIfChanged();  // zero pages of a shrunk file are its change, not its corruption
   throw Error(ErrorKind::Format, name_ + ": " + where + ": " + fault);
 }
 
@@ -174,7 +176,14 @@ void LevelReader::load(int count) {
   if (count <= loaded_) return;
   // One read for all the new levels: one range request over HTTP.
   const uint64_t from = previousEnd(loaded_);
-  const auto bytes = source_->read(from, sectionEnd(count - 1) - from);
+  auto bytes = source_->read(from, sectionEnd(count - 1) - from);
+  if (source_->mayChange()) {
+    // The walkers trust what was validated: a file rewritten in place must
+    // not change it under them, so validate and keep a copy.
+    std::vector<uint64_t>& copy = copies_.emplace_back((bytes.size() + 7) / 8);
+    std::memcpy(copy.data(), bytes.data(), bytes.size());
+    bytes = {reinterpret_cast<const uint8_t*>(copy.data()), bytes.size()};
+  }
   for (int l = loaded_; l < count; ++l) {
     const auto section = checkSection(l, bytes.subspan(previousEnd(l) - from));
     if (l + 1 < levelCount()) {

@@ -7,6 +7,7 @@
 // over HTTP, fetches only those bytes. The voxel count (step 29) is checked
 // once the last level is loaded.
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <span>
 #include <string>
@@ -30,6 +31,9 @@ class ByteSource {
   virtual std::span<const uint8_t> read(uint64_t offset, uint64_t length) = 0;
   // Error(Io) when the file changed since it was opened.
   virtual void throwIfChanged() const {}
+  // Whether bytes read may change afterwards (a mapping of a file others
+  // may rewrite); the reader then keeps a copy of what it validates.
+  virtual bool mayChange() const { return false; }
 };
 
 // A local file, memory-mapped: reading a range touches only its pages.
@@ -41,6 +45,7 @@ class MappedFileSource final : public ByteSource {
     return {mapping_.data() + offset, size_t(length)};
   }
   void throwIfChanged() const override { mapping_.throwIfChanged(); }
+  bool mayChange() const override { return true; }
 
  private:
   FileMapping mapping_;
@@ -92,6 +97,7 @@ class LevelReader {
   std::string metadata_;
   int loaded_ = 0;
   DagView view_;
+  std::deque<std::vector<uint64_t>> copies_;  // the levels validated, when the source may change
   std::vector<uint64_t>
       starts_;  // bit w set when word w of the last loaded interior level starts a node
 };

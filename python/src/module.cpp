@@ -7,11 +7,14 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
 #include <mutex>
 #include <thread>
+
+#include <unistd.h>
 
 #include "cells.h"
 #include "core/error.h"
@@ -40,7 +43,7 @@ class FetchedSource final : public ByteSource {
   uint64_t size() const override { return size_; }
   std::span<const uint8_t> read(uint64_t offset, uint64_t length) override {
     const uint64_t start = offset / 8 * 8, count = offset + length - start;
-    std::vector<uint64_t> chunk((count + 7) / 8);
+    std::vector<uint64_t> chunk;
     {
       py::gil_scoped_acquire gil;
       const py::bytes got = fetch_(start, count);
@@ -49,6 +52,8 @@ class FetchedSource final : public ByteSource {
         throw Error(ErrorKind::Io, name_ + ": asked for " + std::to_string(count) +
                                        " bytes at byte " + std::to_string(start) + ", got " +
                                        std::to_string(bytes.size()));
+      // Allocated once the bytes are here: a size the server claims costs nothing.
+      chunk.resize((count + 7) / 8);
       std::memcpy(chunk.data(), bytes.data(), count);
     }
     chunks_.push_back(std::move(chunk));
@@ -108,6 +113,10 @@ class NativeDag {
     CellBox b{{0, 0, 0}, {n, n, n}};
     if (box) {
       b.lo = (*box)[0], b.hi = (*box)[1];
+      // Far beyond any grid (2^21), and hi - lo cannot overflow.
+      constexpr int64_t kFar = int64_t{1} << 61;
+      for (int a = 0; a < 3; ++a)
+        b.lo[a] = std::clamp(b.lo[a], -kFar, kFar), b.hi[a] = std::clamp(b.hi[a], -kFar, kFar);
       for (int a = 0; a < 3; ++a)
         if (b.lo[a] > b.hi[a])
           throw Error(ErrorKind::Usage,
@@ -137,6 +146,14 @@ class NativeDag {
                           std::optional<int> levelArg) {
     const int level = checkLevel(levelArg);
     const CellBox box = checkBox(level, boxArg);
+    // Refused before allocating: a box larger than the machine's memory.
+    const long double count = (long double)(box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]) *
+                              (box.hi[2] - box.lo[2]);
+    const long double memory = (long double)sysconf(_SC_PHYS_PAGES) * sysconf(_SC_PAGESIZE);
+    if (count > memory)
+      throw Error(ErrorKind::Limit, "dense: the box holds " + std::to_string(uint64_t(std::min(count, 1e19L))) +
+                                        " cells, more bytes than the machine's memory (" +
+                                        std::to_string(uint64_t(memory)) + ")");
     load(levelsFor(level, reader_->depth()));
     py::array_t<bool> out({box.hi[0] - box.lo[0], box.hi[1] - box.lo[1], box.hi[2] - box.lo[2]});
     auto* cells = reinterpret_cast<uint8_t*>(out.mutable_data());

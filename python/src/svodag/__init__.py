@@ -12,6 +12,7 @@ See docs/python.md.
 from __future__ import annotations
 
 import json
+import operator
 import os
 from typing import Any, Callable, Optional, Sequence, Tuple, Union
 
@@ -137,7 +138,15 @@ class Dag:
         return self._http.bytes_fetched if self._http else 0
 
     def _level(self, level: Optional[int]) -> int:
-        return self.depth if level is None else int(level)
+        if level is None:
+            return self.depth
+        try:
+            level = operator.index(level)
+        except TypeError:
+            raise error(f"{self.source}: level {level!r} is not an integer", USAGE) from None
+        if not 1 <= level <= self.depth:
+            raise error(f"{self.source}: level {level} outside [1, {self.depth}]", USAGE)
+        return level
 
     def voxels(self, level: Optional[int] = None, box: Optional[Box] = None) -> np.ndarray:
         """The occupied cells of the 2**level grid, as an (N, 3) int32 array of (x, y, z), in Morton order.
@@ -148,11 +157,11 @@ class Dag:
         them). ``box`` = ((x0, y0, z0), (x1, y1, z1)) keeps the cells with
         x0 <= x < x1 (and so on), in that level's cells.
         """
-        return self._native.voxels(level, _box(box))
+        return self._native.voxels(self._level(level), _box(box))
 
     def dense(self, box: Box, level: Optional[int] = None) -> np.ndarray:
         """The cells of ``box`` at ``level`` (default: voxels) as a bool array indexed [x - x0, y - y0, z - z0]."""
-        return self._native.dense(_box(box), level)
+        return self._native.dense(_box(box), self._level(level))
 
     def contains(self, points: Any, level: Optional[int] = None) -> np.ndarray:
         """Whether each world point (an (N, 3) array) lies in an occupied cell of ``level`` (default: voxels).
@@ -160,7 +169,7 @@ class Dag:
         A point belongs to the cell floor((p - origin) / cell_size): cells are
         half-open, [i, i+1) per axis. Points outside the grid are False.
         """
-        return self._native.contains(points, level)
+        return self._native.contains(points, self._level(level))
 
     def raycast(
         self,
@@ -186,27 +195,37 @@ class Dag:
         self._native.load(level if level <= self.depth - 2 else self.depth - 1)
 
 
+_FAR = 1 << 61  # beyond any grid; the native side takes int64
+
+
 def _box(box: Optional[Box]):
+    """((x0, y0, z0), (x1, y1, z1)) of integers (never rounded), clamped to +-2**61."""
     if box is None:
         return None
-    lo, hi = box
-    lo, hi = [int(v) for v in lo], [int(v) for v in hi]
-    if len(lo) != 3 or len(hi) != 3:
-        raise error("box: want ((x0, y0, z0), (x1, y1, z1))", USAGE)
-    return (lo, hi)
+    try:
+        lo, hi = box
+        corners = [[min(max(operator.index(v), -_FAR), _FAR) for v in corner] for corner in (lo, hi)]
+    except (TypeError, ValueError):
+        corners = None
+    if corners is None or len(corners[0]) != 3 or len(corners[1]) != 3:
+        raise error(f"box: want ((x0, y0, z0), (x1, y1, z1)) of integers, got {box!r}", USAGE)
+    return tuple(corners)
 
 
-def open(path_or_url: Union[str, os.PathLike]) -> Dag:
+def open(path_or_url: Union[str, bytes, os.PathLike], timeout: float = 60.0) -> Dag:
     """Opens a .svdag file (memory-mapped) or an http(s):// URL (read by range requests).
 
     The header, section table and metadata are read and validated now; each
     level is read and validated the first time something needs it, so a
     coarse level of a large file costs only the bytes before it. A file that
     fails validation raises :class:`Error` naming the file, the section and
-    the fault, as ``svodag verify`` does.
+    the fault, as ``svodag verify`` does. ``timeout``: seconds a URL's
+    request may take, whole (a server that stalls or trickles is an Error).
     """
-    source = os.fspath(path_or_url)
+    source = os.fsdecode(path_or_url)
+    if "\0" in source:  # the C side would stop at it: another file
+        raise error(f"{source!r}: a path with a NUL byte", USAGE)
     if source.startswith(("http://", "https://")):
-        http = HttpRanges(source)
+        http = HttpRanges(source, timeout)
         return Dag(_svodag.NativeDag.open_fetched(source, http.size, http.fetch), source, http)
     return Dag(_svodag.NativeDag.open_file(source), source)

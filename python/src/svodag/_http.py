@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import http.client
 import re
+import socket
+import time
 import urllib.error
 import urllib.request
 
@@ -38,22 +41,26 @@ class HttpRanges:
         return self._get(offset, length)[0]
 
     def _get(self, offset: int, length: int, first: bool = False):
+        asked = f"{offset}-{offset + length - 1}"
+        deadline = time.monotonic() + self.timeout
         request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
         try:
             with urllib.request.urlopen(request, timeout=self.timeout) as answer:
                 status, headers = answer.status, answer.headers
                 if status != 206:  # refused before its body (the whole file, for a 200) is read
                     raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
-                body = answer.read(length + 1)  # no more than asked for is held, whatever the server sends
+                body = self._read(answer, length + 1, deadline, asked)
         except urllib.error.HTTPError as e:
             if first and e.code == 416:  # a file shorter than the header
                 m = _CONTENT_RANGE.fullmatch(e.headers.get("Content-Range", "") or "")
-                if m:
+                if m and int(m.group(3)) < length:
                     size = int(m.group(3))
                     self._identity = e.headers.get("ETag") or e.headers.get("Last-Modified")
                     return (self._get(0, size)[0] if size else b""), size
             raise error(f"{self.url}: HTTP {e.code} {e.reason}", IO) from None
-        except (urllib.error.URLError, OSError) as e:
+        except (urllib.error.URLError, OSError, http.client.HTTPException) as e:
+            if isinstance(getattr(e, "reason", e), (socket.timeout, TimeoutError)):
+                raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO) from None
             raise error(f"{self.url}: {getattr(e, 'reason', e)}", IO) from None
         self.requests += 1
         self.bytes_fetched += len(body)
@@ -66,6 +73,23 @@ class HttpRanges:
             self._identity = identity
         elif identity != self._identity or total != self.size:
             raise error(f"{self.url}: the file changed on the server while being read", IO)
-        if start != offset or len(body) != end - start + 1 or (len(body) != length and end + 1 != total):
-            raise error(f"{self.url}: asked for bytes {offset}-{offset + length - 1}, got {start}-{end}", IO)
+        if start != offset or end < start or (end - start + 1 != length and end + 1 != total):
+            raise error(f"{self.url}: asked for bytes {asked}, got {start}-{end}", IO)
+        if len(body) != end - start + 1:
+            raise error(f"{self.url}: asked for bytes {asked}, the answer ended after {len(body)} of {end - start + 1}", IO)
         return body, total
+
+    def _read(self, answer, limit: int, deadline: float, asked: str) -> bytes:
+        """At most ``limit`` bytes of the body, by pieces, within the deadline:
+        no more than asked for is held, whatever the server sends, and a
+        server that trickles is stopped as one that stalls."""
+        pieces, held = [], 0
+        while held < limit:
+            if time.monotonic() > deadline:
+                raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO)
+            piece = answer.read1(min(limit - held, 1 << 20))
+            if not piece:
+                break
+            pieces.append(piece)
+            held += len(piece)
+        return b"".join(pieces)

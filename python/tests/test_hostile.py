@@ -1,0 +1,302 @@
+"""Hostile input: damaged and changing files, odd file types, bad boxes and
+arrays, and lying or stalling HTTP servers. Each is a clear svodag.Error,
+never a crash, a hang or a silently wrong array."""
+
+import ctypes
+import ctypes.util
+import http.server
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import svodag
+from conftest import meshes
+
+_xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
+_xxh3.restype, _xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
+
+
+def reseal(data):
+    """The header's table checksum and header checksum recomputed (docs/format.md)."""
+    data = bytearray(data)
+    sections = struct.unpack_from("<I", data, 16)[0]
+    table = bytes(data[80 : 80 + 40 * min(sections, 64)])
+    struct.pack_into("<Q", data, 64, _xxh3(table, len(table)))
+    struct.pack_into("<Q", data, 72, _xxh3(bytes(data[:72]), 72))
+    return bytes(data)
+
+
+@pytest.fixture(scope="module")
+def small(built):
+    return built(meshes()[0], 6)
+
+
+def everything(dag):
+    """Every level's voxels, and a few rays: what a reader may walk."""
+    out = [dag.voxels(level) for level in range(1, dag.depth + 1)]
+    hits = dag.raycast(dag.origin - 1, [[1.0, 1.1, 0.9], [0.9, 1.0, 1.2]])
+    return out + [hits.distance]
+
+
+def test_every_damaged_header_or_table_byte_is_an_error_or_the_same_dag(small, tmp_path):
+    good = open(small, "rb").read()
+    expected = everything(svodag.open(small))
+    sections = struct.unpack_from("<I", good, 16)[0]
+    path = tmp_path / "damaged.svdag"
+    for offset in [o for o in range(80 + 40 * sections) if o not in range(64, 80)]:
+        for value in {good[offset] ^ 0xFF, good[offset] ^ 0x01, 0, 0x80}:
+            data = bytearray(good)
+            data[offset] = value
+            path.write_bytes(reseal(data))
+            try:
+                got = everything(svodag.open(path))
+            except svodag.Error as e:
+                assert str(path) in str(e) and e.exit_code in (4, 5), (offset, value, str(e))
+                continue
+            # The origin and voxel size may change and stay valid; the cells may not.
+            assert all(np.array_equal(a, b) for a, b in zip(got[:-1], expected[:-1])), (offset, value)
+
+
+def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
+    fifo = tmp_path / "fifo.svdag"
+    os.mkfifo(fifo)
+    code = "import svodag, sys\ntry: svodag.open(sys.argv[1])\nexcept svodag.Error as e: print(e)"
+    done = subprocess.run([sys.executable, "-c", code, str(fifo)], capture_output=True, text=True, timeout=20)
+    assert done.stdout.strip() == f"{fifo}: not a regular file"
+
+
+def test_a_directory_a_symlink_loop_and_an_empty_file(tmp_path):
+    os.symlink(tmp_path / "b", tmp_path / "a")
+    os.symlink(tmp_path / "a", tmp_path / "b")
+    (tmp_path / "empty.svdag").write_bytes(b"")
+    for path, fault in [
+        (tmp_path, "not a regular file"),
+        (tmp_path / "a", "Too many levels of symbolic links"),
+        (tmp_path / "empty.svdag", "header: file is truncated: 0 bytes"),
+    ]:
+        with pytest.raises(svodag.Error, match=fault):
+            svodag.open(path)
+
+
+def test_a_path_with_a_nul_byte_is_refused_not_cut_short(small):
+    with pytest.raises(svodag.Error, match="NUL"):
+        svodag.open(small + "\0.bak")
+    assert svodag.open(os.fsencode(small)).depth == 6  # a bytes path is a path
+
+
+def test_a_file_truncated_before_a_level_is_read_is_a_change_not_corruption(small, tmp_path):
+    path = tmp_path / "t.svdag"
+    shutil.copy(small, path)
+    dag = svodag.open(path)
+    os.truncate(path, 200)
+    with pytest.raises(svodag.Error, match="the file changed or shrank while being read") as e:
+        dag.voxels()
+    assert e.value.exit_code == 5
+
+
+def test_a_file_rewritten_in_place_after_loading_is_never_walked(small, tmp_path):
+    """The levels validated are the levels walked: garbage written over the
+    mapping afterwards (same size, same time) must not reach the walkers."""
+    path = tmp_path / "r.svdag"
+    shutil.copy(small, path)
+    dag = svodag.open(path)
+    dag.load()
+    expected = everything(svodag.open(small))
+    stat = os.stat(path)
+    size = stat.st_size
+    with open(path, "r+b") as f:
+        f.seek(1000)
+        f.write(np.random.default_rng(1).integers(0, 256, size - 1000, dtype=np.uint8).tobytes())
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    got = everything(dag)
+    assert all(np.array_equal(a, b) for a, b in zip(got, expected))
+
+
+def test_boxes_of_wrong_values_are_usage_errors(small):
+    dag = svodag.open(small)
+    for box in [
+        ((0.5, 0, 0), (64, 64, 64)),  # never rounded silently
+        ((float("nan"), 0, 0), (64, 64, 64)),
+        "ab",
+        ((0, 0), (1, 1)),
+        np.zeros((2, 3)),
+        ((0, 0, 0), ("1", 1, 1)),
+    ]:
+        with pytest.raises(svodag.Error, match="box") as e:
+            dag.voxels(box=box)
+        assert e.value.exit_code == 2
+    # A box past the int64 range is the whole grid for voxels().
+    assert np.array_equal(dag.voxels(box=((-(1 << 70), 0, 0), (1 << 70, 1 << 70, 1 << 70))), dag.voxels())
+    assert np.array_equal(dag.voxels(box=np.array([[0, 0, 0], [64, 64, 64]])), dag.voxels())
+
+
+def test_a_dense_box_too_large_is_refused_before_allocating(small):
+    dag = svodag.open(small)
+    for box in [((0, 0, 0), (1 << 20, 1 << 20, 1 << 20)), ((-(1 << 62), 0, 0), (1 << 62, 1, 1)),
+                ((0, 0, 0), (1 << 40, 1 << 40, 1 << 40))]:
+        with pytest.raises(svodag.Error, match="dense: the box holds") as e:
+            dag.dense(box, 6)
+        assert e.value.exit_code == 7
+    part = dag.dense(((-5, -5, -5), (3, 3, 3)), 6)
+    assert part.shape == (8, 8, 8) and not part[:5].any()
+
+
+def test_levels_outside_the_file_are_usage_errors(small):
+    dag = svodag.open(small)
+    for call in [lambda: dag.load(99), lambda: dag.load(0), lambda: dag.to_world([[1, 2, 3]], level=-100),
+                 lambda: dag.to_voxel([[1, 2, 3]], level=99), lambda: dag.voxels(level=2.5)]:
+        with pytest.raises(svodag.Error, match="level") as e:
+            call()
+        assert e.value.exit_code == 2
+
+
+def test_odd_arrays_for_contains_and_raycast(small):
+    dag = svodag.open(small)
+    points = dag.to_world(dag.voxels()[:50]) + dag.voxel_size / 2
+    assert dag.contains(points).all()
+    assert dag.contains(points.astype(">f8")).all()  # big-endian
+    assert dag.contains(np.repeat(points, 2, axis=1)[:, ::2]).all()  # not contiguous
+    assert not dag.contains(np.array([[np.nan, 0, 0], [np.inf, 0, 0], [-np.inf] * 3])).any()
+    assert dag.contains(np.zeros((0, 3))).shape == (0,)
+    origin, direction = dag.origin - 1, np.ones(3)
+    hit = dag.raycast(origin, direction)
+    assert not dag.raycast(origin, direction, t_max=-5).hit.any()
+    be = dag.raycast(origin.astype(">f8"), direction.astype(">f4"))
+    assert np.array_equal(be.distance, hit.distance)
+    assert dag.raycast(np.zeros((0, 3)), np.zeros((0, 3))).distance.shape == (0,)
+    for origins, directions in [(origin, np.zeros(3)), (origin, [np.nan, 1, 0]), ([np.inf, 0, 0], direction),
+                                (np.zeros((2, 3)), np.ones((3, 3))), (np.zeros((2, 2)), direction)]:
+        with pytest.raises(svodag.Error):
+            dag.raycast(origins, directions)
+
+
+class Hostile(http.server.BaseHTTPRequestHandler):
+    """Serves server.data with range answers spoiled by server.mode."""
+
+    protocol_version = "HTTP/1.1"
+    modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "gigantic", "stall")
+
+    def log_message(self, *args):
+        pass
+
+    def do_GET(self):
+        data, mode = self.server.data, self.server.mode
+        lo, hi = map(int, self.headers["Range"].removeprefix("bytes=").split("-"))
+        hi = min(hi, len(data) - 1)
+        body, first = data[lo : hi + 1], lo == 0
+        if mode == "whole":
+            self.send_response(200)
+            self.send_header("Content-Length", str(len(data)))
+            self.end_headers()
+            self.wfile.write(data)
+            return
+        if mode == "redirect-file":
+            self.send_response(302)
+            self.send_header("Location", "file:///etc/passwd")
+            self.send_header("Content-Length", "0")
+            self.end_headers()
+            return
+        self.send_response(206)
+        self.send_header("ETag", '"2"' if mode == "etag" and not first else '"1"')
+        total = len(data) + (8 if mode == "lying-total" else 0)
+        start = lo + (8 if mode == "other-range" and not first else 0)
+        self.send_header("Content-Range", f"bytes {start}-{hi}/{total}")
+        self.send_header("Content-Length", str(1 << 60 if mode == "gigantic" and not first else len(body)))
+        self.end_headers()
+        if mode == "short" and not first:
+            self.wfile.write(body[: len(body) // 2])
+            self.close_connection = True
+        elif mode == "stall" and not first:
+            for i in range(len(body)):  # a byte at a time: each read is quick, the whole never ends
+                self.wfile.write(body[i : i + 1])
+                self.wfile.flush()
+                time.sleep(0.05)
+        else:
+            self.wfile.write(body)
+            if mode == "gigantic":
+                self.close_connection = True
+
+
+@pytest.fixture(scope="module")
+def hostile(small):
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Hostile)
+    server.daemon_threads = True
+    server.data = open(small, "rb").read()
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield server
+    server.shutdown()
+
+
+@pytest.mark.parametrize(
+    "mode, fault",
+    [
+        ("whole", "answered 200 to a range request"),
+        ("redirect-file", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("etag", "the file changed on the server while being read"),
+        ("lying-total", "8 bytes follow the last section"),
+        ("other-range", r"asked for bytes 80-\d+, got 88-\d+"),
+        ("short", r"asked for bytes 80-\d+, the answer ended after \d+"),
+        ("gigantic", None),  # only the bytes asked for are read
+        ("stall", r"asked for bytes 80-\d+: no answer within 1 s"),
+    ],
+    ids=lambda v: v if v in Hostile.modes else "",
+)
+def test_a_lying_or_stalling_server_is_an_error(hostile, small, mode, fault):
+    hostile.mode = mode
+    url = f"http://127.0.0.1:{hostile.server_port}/x.svdag"
+    started = time.monotonic()
+    if fault is None:
+        assert np.array_equal(svodag.open(url, timeout=1).voxels(), svodag.open(small).voxels())
+    else:
+        with pytest.raises(svodag.Error, match=fault) as e:
+            svodag.open(url, timeout=1).voxels()
+        assert e.value.exit_code in (4, 5)
+    assert time.monotonic() - started < 30
+    hostile.mode = ""
+    assert np.array_equal(svodag.open(url).voxels(), svodag.open(small).voxels())
+
+
+def reseal_section(data, index):
+    """Section ``index``'s checksum in the table recomputed, then the header's."""
+    data = bytearray(data)
+    entry = 80 + 40 * index
+    offset, length = struct.unpack_from("<QQ", data, entry + 8)
+    struct.pack_into("<Q", data, entry + 32, _xxh3(bytes(data[offset : offset + length]), length))
+    return reseal(data)
+
+
+def test_damaged_level_bytes_with_resealed_checksums_are_errors_or_the_same_dag(small, tmp_path):
+    """The node structure and references are checked, not only the checksums:
+    levels rewritten consistently (references out of range, into the middle
+    of a node, empty masks) never reach the walkers."""
+    good = open(small, "rb").read()
+    sections = struct.unpack_from("<I", good, 16)[0]
+    path = tmp_path / "damaged.svdag"
+    for index in range(sections - 1):  # the levels, not the metadata
+        offset, length = struct.unpack_from("<QQ", good, 80 + 40 * index + 8)
+        step = max(1, length // 160)  # about 160 bytes a level: seconds, not minutes
+        for at in range(offset, offset + length, step):
+            for value in (good[at] ^ (0xFF if at // step % 2 else 0x01),):
+                data = bytearray(good)
+                data[at] = value
+                path.write_bytes(reseal_section(data, index))
+                try:
+                    dag = svodag.open(path)
+                    got = everything(dag)
+                except svodag.Error as e:
+                    assert str(path) in str(e) and e.exit_code == 4, (at, value, str(e))
+                    continue
+                # Another valid DAG: its levels agree with its voxels and its count.
+                voxels = got[dag.depth - 1]
+                assert len(voxels) == dag.voxel_count, (at, value)
+                for level in range(1, dag.depth):
+                    coarse = np.unique(voxels >> (dag.depth - level), axis=0)
+                    assert np.array_equal(np.unique(got[level - 1], axis=0), coarse), (at, value, level)
+
