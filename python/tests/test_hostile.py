@@ -300,3 +300,35 @@ def test_damaged_level_bytes_with_resealed_checksums_are_errors_or_the_same_dag(
                     coarse = np.unique(voxels >> (dag.depth - level), axis=0)
                     assert np.array_equal(np.unique(got[level - 1], axis=0), coarse), (at, value, level)
 
+
+def test_build_refuses_arguments_it_would_change(tmp_path):
+    mesh, out = meshes()[0], tmp_path / "x.svdag"
+    for kwargs, fault in [
+        ({"depth": 6.7}, "depth must be an integer, got 6.7"),  # never cut to 6
+        ({"depth": "6"}, "depth must be an integer"),
+        ({"depth": 6, "threads": 1.5}, "threads must be an integer"),
+        ({"depth": 6, "progress": 5}, "progress must be callable"),
+        ({"depth": -3}, "--depth: Value -3 not in range 3 to 21"),
+    ]:
+        with pytest.raises(svodag.Error, match=fault) as e:
+            svodag.build(mesh, out, **kwargs)
+        assert e.value.exit_code == 2
+    assert not out.exists()
+
+
+def test_build_takes_an_input_named_like_an_option(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(meshes()[0], tmp_path / "-scan.ply")
+    summary = svodag.build("-scan.ply", "x.svdag", depth=4)
+    assert summary["depth"] == 4 and svodag.open("x.svdag").voxel_count == summary["voxels"]
+
+
+def test_a_progress_callback_that_raises_stops_the_build_and_keeps_its_work(tmp_path):
+    def fail(event):
+        raise ValueError("from the callback")
+
+    out = tmp_path / "x.svdag"
+    with pytest.raises(ValueError, match="from the callback"):
+        svodag.build(meshes()[0], out, depth=8, progress=fail)
+    assert not out.exists() and os.path.isdir(str(out) + ".work")
+    assert svodag.build(meshes()[0], out, depth=8)["depth"] == 8  # and the same call continues

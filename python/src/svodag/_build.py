@@ -9,6 +9,7 @@ Its errors are the command line's, word for word.
 from __future__ import annotations
 
 import json
+import operator
 import os
 import shutil
 import signal
@@ -26,6 +27,14 @@ def _command() -> str:
         if candidate and os.access(candidate, os.X_OK) and os.path.isfile(candidate):
             return candidate
     raise error("svodag.build: the svodag command is not installed with the package, on PATH or in $SVODAG_CLI", USAGE)
+
+
+def _integer(name: str, value) -> str:
+    """An integer argument as text; 6.7 is refused, never cut to 6."""
+    try:
+        return str(operator.index(value))
+    except TypeError:
+        raise error(f"svodag.build: {name} must be an integer, got {value!r}", USAGE) from None
 
 
 def _size(value: Union[int, str]) -> str:
@@ -65,11 +74,13 @@ def build(
     message and exit code. On Ctrl-C (KeyboardInterrupt) the build is
     stopped and its work directory kept: the same call again continues.
     """
-    if isinstance(inputs, (str, os.PathLike)):
+    if isinstance(inputs, (str, bytes, os.PathLike)):
         inputs = [inputs]
-    args = [_command(), "build", *[os.fspath(i) for i in inputs], "-o", os.fspath(output), "--progress", "json"]
+    if progress is not None and not callable(progress):
+        raise error(f"svodag.build: progress must be callable, got {progress!r}", USAGE)
+    args = [_command(), "build", "-o", os.fspath(output), "--progress", "json"]
     if depth is not None:
-        args += ["--depth", str(int(depth))]
+        args += ["--depth", _integer("depth", depth)]
     if voxel_size is not None:
         args += ["--voxel-size", repr(float(voxel_size))]
     args += ["--mode", mode, "--fill", fill]
@@ -78,14 +89,16 @@ def build(
     if work is not None:
         args += ["--work", os.fspath(work)]
     if threads is not None:
-        args += ["--threads", str(int(threads))]
+        args += ["--threads", _integer("threads", threads)]
     if max_voxels is not None:
-        args += ["--max-voxels", str(int(max_voxels))]
+        args += ["--max-voxels", _integer("max_voxels", max_voxels)]
     if max_disk is not None:
         args += ["--max-disk", _size(max_disk)]
     for flag, on in (("--force", force), ("--skip-bad", skip_bad), ("--strict", strict), ("--keep-work", keep_work)):
         if on:
             args.append(flag)
+    # After "--": an input named like an option ("-scan.ply") stays an input.
+    args += ["--", *[os.fspath(i) for i in inputs]]
     # Its own session: the terminal's Ctrl-C reaches this process only, which
     # then stops the child itself and raises KeyboardInterrupt.
     child = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
