@@ -224,7 +224,10 @@ class NativeDag {
       py::gil_scoped_release release;
       constexpr size_t kBatch = 64;  // rays traced together (Tracer::traceMany)
       std::atomic<size_t> next{0};
-      if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+      const int cores = int(std::max(1u, std::thread::hardware_concurrency()));
+      // More threads than 4 per core add nothing, and a thread that cannot
+      // start (threads=100000) would end the process in onThreads.
+      threads = threads <= 0 ? cores : std::min(threads, 4 * cores);
       threads = int(std::min<size_t>(size_t(threads), (n + kBatch - 1) / kBatch));
       onThreads(std::max(threads, 1), [&](int) {
         std::array<std::array<double, 3>, kBatch> vo, vd;

@@ -177,6 +177,21 @@ def test_odd_arrays_for_contains_and_raycast(small):
             dag.raycast(origins, directions)
 
 
+def test_more_threads_than_can_start_is_not_a_crash(small):
+    """threads=3000 under a 2 GB address space: thread stacks run out long
+    before, and a thread that cannot start used to abort the process."""
+    code = """if True:
+        import resource, sys, numpy as np, svodag
+        dag = svodag.open(sys.argv[1])
+        rays = np.random.default_rng(0).random((64 * 3000, 3)) * 2 - 1 + dag.origin
+        one = dag.raycast(rays, [1.0, 1.1, 0.9], threads=1).distance
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+        many = dag.raycast(rays, [1.0, 1.1, 0.9], threads=3000).distance
+        print(np.array_equal(one, many))"""
+    done = subprocess.run([sys.executable, "-c", code, small], capture_output=True, text=True, timeout=120)
+    assert (done.returncode, done.stdout.strip()) == (0, "True"), done.stderr
+
+
 class Hostile(http.server.BaseHTTPRequestHandler):
     """Serves server.data with range answers spoiled by server.mode."""
 

@@ -182,7 +182,7 @@ class Dag:
 
         ``origins`` and ``directions`` are (N, 3) arrays, or one row of 3
         shared by every ray. Only hits with t <= ``t_max`` count. Runs on
-        ``threads`` threads (default: one per core) with the GIL released.
+        ``threads`` threads (default: one per core; at most four per core) with the GIL released.
         Returns :class:`RayHits` (distance, hit, voxel, normal): distance is t
         (the world distance when directions are unit vectors).
         """
