@@ -196,7 +196,8 @@ class Hostile(http.server.BaseHTTPRequestHandler):
     """Serves server.data with range answers spoiled by server.mode."""
 
     protocol_version = "HTTP/1.1"
-    modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "gigantic", "stall")
+    modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
+             "silent")
 
     def log_message(self, *args):
         pass
@@ -212,6 +213,8 @@ class Hostile(http.server.BaseHTTPRequestHandler):
             self.end_headers()
             self.wfile.write(data)
             return
+        if mode == "silent" and not first:
+            time.sleep(3)  # nothing at all, not even the status line
         if mode == "redirect-file":
             self.send_response(302)
             self.send_header("Location", "file:///etc/passwd")
@@ -223,6 +226,11 @@ class Hostile(http.server.BaseHTTPRequestHandler):
         total = len(data) + (8 if mode == "lying-total" else 0)
         start = lo + (8 if mode == "other-range" and not first else 0)
         self.send_header("Content-Range", f"bytes {start}-{hi}/{total}")
+        if mode == "longer" and not first:  # no length: the body ends when the connection closes
+            self.end_headers()
+            self.wfile.write(body + b"extra")
+            self.close_connection = True
+            return
         self.send_header("Content-Length", str(1 << 60 if mode == "gigantic" and not first else len(body)))
         self.end_headers()
         if mode == "short" and not first:
@@ -258,8 +266,10 @@ def hostile(small):
         ("lying-total", "8 bytes follow the last section"),
         ("other-range", r"asked for bytes 80-\d+, got 88-\d+"),
         ("short", r"asked for bytes 80-\d+, the answer ended after \d+"),
+        ("longer", r"asked for bytes 80-\d+, the answer holds more than the \d+ bytes of its range"),
         ("gigantic", None),  # only the bytes asked for are read
         ("stall", r"asked for bytes 80-\d+: no answer within 1 s"),
+        ("silent", r"asked for bytes 80-\d+: no answer within 1 s"),
     ],
     ids=lambda v: v if v in Hostile.modes else "",
 )

@@ -75,7 +75,9 @@ class HttpRanges:
             raise error(f"{self.url}: the file changed on the server while being read", IO)
         if start != offset or end < start or (end - start + 1 != length and end + 1 != total):
             raise error(f"{self.url}: asked for bytes {asked}, got {start}-{end}", IO)
-        if len(body) != end - start + 1:
+        if len(body) > end - start + 1:
+            raise error(f"{self.url}: asked for bytes {asked}, the answer holds more than the {end - start + 1} bytes of its range", IO)
+        if len(body) < end - start + 1:
             raise error(f"{self.url}: asked for bytes {asked}, the answer ended after {len(body)} of {end - start + 1}", IO)
         return body, total
 
