@@ -1,6 +1,5 @@
 #include "level_reader.h"
 
-#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <xxhash.h>
@@ -10,6 +9,7 @@
 #include <cstring>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/svdag.h"
 
 namespace svodag::python {
@@ -26,14 +26,8 @@ std::string str(uint64_t v) { return std::to_string(v); }
 }  // namespace
 
 MappedFileSource::MappedFileSource(const std::string& path) {
-  // O_NONBLOCK: a FIFO is refused below instead of waiting for a writer.
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
   struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": not a regular file");
-  }
+  const int fd = openRegularFile(path, st);  // a FIFO or a device is refused, not waited on
   try {
     mapping_ = FileMapping(fd, uint64_t(st.st_size), path);  // keeps a descriptor of its own
   } catch (...) {

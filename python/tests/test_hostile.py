@@ -69,7 +69,7 @@ def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path):
     os.mkfifo(fifo)
     code = "import svodag, sys\ntry: svodag.open(sys.argv[1])\nexcept svodag.Error as e: print(e)"
     done = subprocess.run([sys.executable, "-c", code, str(fifo)], capture_output=True, text=True, timeout=20)
-    assert done.stdout.strip() == f"{fifo}: not a regular file"
+    assert done.stdout.strip() == f"{fifo}: not a regular file (a FIFO)"
 
 
 def test_a_directory_a_symlink_loop_and_an_empty_file(tmp_path):

@@ -223,7 +223,7 @@ def test_a_damaged_file_is_an_error_naming_the_fault(cli, built, tmp_path, damag
 
 
 def test_missing_file(tmp_path):
-    with pytest.raises(svodag.Error, match="nothing.svdag: cannot open: No such file") as e:
+    with pytest.raises(svodag.Error, match="nothing.svdag: cannot open for reading: No such file") as e:
         svodag.open(tmp_path / "nothing.svdag")
     assert e.value.exit_code == 5
 
