@@ -157,6 +157,15 @@ def test_levels_outside_the_file_are_usage_errors(small):
         assert e.value.exit_code == 2
 
 
+def test_to_voxel_refuses_points_it_cannot_index(small):
+    dag = svodag.open(small)
+    assert np.array_equal(dag.to_voxel(dag.to_world([[1, 2, 3]]) + dag.voxel_size / 2), [[1, 2, 3]])
+    for point in ([np.nan, 0, 0], [np.inf, 0, 0], [1e300, 0, 0]):  # astype(int64) gave -2**63
+        with pytest.raises(svodag.Error, match="to_voxel: a point is not finite") as e:
+            dag.to_voxel([point])
+        assert e.value.exit_code == 2
+
+
 def test_odd_arrays_for_contains_and_raycast(small):
     dag = svodag.open(small)
     points = dag.to_world(dag.voxels()[:50]) + dag.voxel_size / 2

@@ -105,7 +105,10 @@ class Dag:
     def to_voxel(self, points: Any, level: Optional[int] = None) -> np.ndarray:
         """The cells of ``level`` (default: voxels) that hold world points, (N, 3) int64."""
         scale = self.voxel_size * (1 << (self.depth - self._level(level)))
-        return np.floor((np.asarray(points, dtype=np.float64) - self.origin) / scale).astype(np.int64)
+        cells = np.floor((np.asarray(points, dtype=np.float64) - self.origin) / scale)
+        if not (np.isfinite(cells).all() and (np.abs(cells) < 2.0**62).all()):  # else astype gives garbage
+            raise error("to_voxel: a point is not finite or far outside any grid", USAGE)
+        return cells.astype(np.int64)
 
     @property
     def nodes_per_level(self) -> list:
