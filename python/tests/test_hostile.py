@@ -7,6 +7,7 @@ import ctypes.util
 import http.server
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -366,3 +367,38 @@ def test_a_progress_callback_that_raises_stops_the_build_and_keeps_its_work(tmp_
         svodag.build(meshes()[0], out, depth=8, progress=fail)
     assert not out.exists() and os.path.isdir(str(out) + ".work")
     assert svodag.build(meshes()[0], out, depth=8)["depth"] == 8  # and the same call continues
+
+
+STUBBORN_CLI = """#!/bin/sh
+# A build that takes its time to stop: SIGTERM is noted, not obeyed.
+echo $$ > "$STUBBORN_DIR/pid"
+trap 'touch "$STUBBORN_DIR/term"' TERM
+while :; do sleep 0.1; done
+"""
+
+
+def test_a_second_ctrl_c_while_stopping_still_ends_the_build(tmp_path):
+    """The second Ctrl-C, while build() waits for the child to stop, used to
+    leave it running on its own (its own session: nothing else stops it)."""
+    cli = tmp_path / "svodag"
+    cli.write_text(STUBBORN_CLI)
+    cli.chmod(0o755)
+    env = dict(os.environ, SVODAG_CLI=str(cli), STUBBORN_DIR=str(tmp_path))
+    script = "import svodag\ntry: svodag.build('in.ply', 'out.svdag', depth=5)\nexcept KeyboardInterrupt: print('interrupted')"
+    python = subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE, text=True)
+
+    def wait_for(name):
+        while not (tmp_path / name).exists():
+            assert python.poll() is None
+            time.sleep(0.05)
+
+    wait_for("pid")
+    pid = int((tmp_path / "pid").read_text())
+    python.send_signal(signal.SIGINT)
+    wait_for("term")  # build() is now waiting for it to stop
+    python.send_signal(signal.SIGINT)
+    assert python.wait(timeout=60) != 0 or python.stdout.read() == "interrupted\n"
+    with pytest.raises(ProcessLookupError):
+        for _ in range(100):  # killed, and reaped by build(): gone at once
+            os.kill(pid, 0)
+            time.sleep(0.1)

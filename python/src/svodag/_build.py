@@ -145,3 +145,7 @@ def _stop(child: subprocess.Popen) -> None:
     except subprocess.TimeoutExpired:
         child.kill()
         child.wait()
+    except BaseException:  # a second Ctrl-C while waiting: no orphan build is left running
+        child.kill()
+        child.wait()
+        raise
