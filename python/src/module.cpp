@@ -147,14 +147,14 @@ class NativeDag {
     const int level = checkLevel(levelArg);
     const CellBox box = checkBox(level, boxArg);
     // Refused before allocating: a box larger than the machine's memory.
-    const long double count = (long double)(box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]) *
-                              (box.hi[2] - box.lo[2]);
+    const long double count =
+        (long double)(box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]) * (box.hi[2] - box.lo[2]);
     const long double memory = (long double)sysconf(_SC_PHYS_PAGES) * sysconf(_SC_PAGESIZE);
     if (count > memory)
-      throw Error(ErrorKind::Limit,
-                  "dense: the box holds " + std::to_string(uint64_t(std::min(count, 1e19L))) +
-                      " cells, more bytes than the machine's memory (" +
-                      std::to_string(uint64_t(memory)) + ")");
+      throw Error(ErrorKind::Limit, "dense: the box holds " +
+                                        std::to_string(uint64_t(std::min(count, 1e19L))) +
+                                        " cells, more bytes than the machine's memory (" +
+                                        std::to_string(uint64_t(memory)) + ")");
     load(levelsFor(level, reader_->depth()));
     py::array_t<bool> out({box.hi[0] - box.lo[0], box.hi[1] - box.lo[1], box.hi[2] - box.lo[2]});
     auto* cells = reinterpret_cast<uint8_t*>(out.mutable_data());
