@@ -1,6 +1,5 @@
 #include "level_reader.h"
 
-#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <xxhash.h>
@@ -10,6 +9,7 @@
 #include <cstring>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/svdag.h"
 
 namespace svodag::python {
@@ -26,13 +26,8 @@ std::string str(uint64_t v) { return std::to_string(v); }
 }  // namespace
 
 MappedFileSource::MappedFileSource(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open: " + std::strerror(errno));
   struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(ErrorKind::Io, path + ": not a regular file");
-  }
+  const int fd = openRegularFile(path, st);  // a FIFO or a device is refused, not waited on
   try {
     mapping_ = FileMapping(fd, uint64_t(st.st_size), path);  // keeps a descriptor of its own
   } catch (...) {
@@ -43,6 +38,7 @@ MappedFileSource::MappedFileSource(const std::string& path) {
 }
 
 void LevelReader::fail(const std::string& where, const std::string& fault) const {
+  source_->throwIfChanged();  // zero pages of a shrunk file are its change, not its corruption
   throw Error(ErrorKind::Format, name_ + ": " + where + ": " + fault);
 }
 
@@ -174,7 +170,14 @@ void LevelReader::load(int count) {
   if (count <= loaded_) return;
   // One read for all the new levels: one range request over HTTP.
   const uint64_t from = previousEnd(loaded_);
-  const auto bytes = source_->read(from, sectionEnd(count - 1) - from);
+  auto bytes = source_->read(from, sectionEnd(count - 1) - from);
+  if (source_->mayChange()) {
+    // The walkers trust what was validated: a file rewritten in place must
+    // not change it under them, so validate and keep a copy.
+    std::vector<uint64_t>& copy = copies_.emplace_back((bytes.size() + 7) / 8);
+    std::memcpy(copy.data(), bytes.data(), bytes.size());
+    bytes = {reinterpret_cast<const uint8_t*>(copy.data()), bytes.size()};
+  }
   for (int l = loaded_; l < count; ++l) {
     const auto section = checkSection(l, bytes.subspan(previousEnd(l) - from));
     if (l + 1 < levelCount()) {
