@@ -5,8 +5,12 @@
 #include <algorithm>
 #include <exception>
 #include <mutex>
+#include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
+
+#include "core/error.h"
 
 namespace svodag {
 
@@ -28,8 +32,18 @@ void onThreads(int count, Work&& work) {
       if (!failure) failure = std::current_exception();
     }
   };
-  for (int i = 1; i < count; ++i) pool.emplace_back(guarded, i);
-  guarded(0);
+  try {
+    for (int i = 1; i < count; ++i) pool.emplace_back(guarded, i);
+  } catch (const std::system_error& e) {
+    // A thread that cannot start (a process or address-space limit) fails
+    // the work once the started ones stop, instead of terminating the process.
+    std::lock_guard lock(failureLock);
+    if (!failure)
+      failure = std::make_exception_ptr(
+          Error(ErrorKind::Limit, "cannot start thread " + std::to_string(pool.size() + 1) +
+                                      " of " + std::to_string(count) + ": " + e.what()));
+  }
+  if (pool.size() + 1 == size_t(count) || count <= 1) guarded(0);
   for (auto& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
 }

@@ -3,6 +3,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/dag_test.cpp
   ${PROJECT_SOURCE_DIR}/core/cpu_features_test.cpp
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/parallel_test.cpp
   ${PROJECT_SOURCE_DIR}/core/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
