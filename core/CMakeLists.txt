@@ -2,6 +2,7 @@ add_library(svodag_core
   crash_point.cpp
   dag.cpp
   svo.cpp
+  symmetry.cpp
   voxel_set.cpp
 )
 add_library(svodag::core ALIAS svodag_core)

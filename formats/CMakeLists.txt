@@ -1,6 +1,7 @@
 # The .svdag container and the seed's encodings: light, no third-party headers
 # beyond xxhash and nlohmann-json (the fuzz target compiles these with clang).
 add_library(svodag_formats
+  compact.cpp
   encodings.cpp
   file_io.cpp
   file_mapping.cpp

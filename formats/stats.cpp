@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/svo.h"
+#include "formats/compact.h"
 #include "formats/encodings.h"
 #include "formats/vdb.h"
 
@@ -75,6 +76,8 @@ DagStats computeStats(const SvdagContents& file, const std::string& name, const 
     stats.sizes.push_back({encodingKey(Encoding::BreadthFirstSvo), encodingName(Encoding::BreadthFirstSvo), encodeBreadthFirstSvo(svo).size()});
   }
   stats.sizes.push_back({encodingKey(Encoding::MaskPointerDag), encodingName(Encoding::MaskPointerDag), encodeMaskPointerDag(file.dag).size()});
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
+    stats.sizes.push_back({compactEncodingKey(group), compactEncodingName(group), compactBuffer(encodeCompact(symmetricDagOf(file.dag, group))).size()});
   const VdbSizes vdb = measureVdb(voxels, file.transform, scratchDir + "/svodag-stats-" + std::to_string(::getpid()) + ".vdb");
   stats.sizes.push_back({"openvdb_memory", "OpenVDB MaskGrid in memory", vdb.memUsageBytes});
   stats.sizes.push_back({"openvdb_file", "OpenVDB .vdb file", vdb.fileBytes});

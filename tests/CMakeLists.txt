@@ -1,7 +1,9 @@
 # One test binary: the unit tests live beside the code they test.
 add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/symmetry_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp

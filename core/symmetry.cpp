@@ -1,0 +1,446 @@
+#include "core/symmetry.h"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <numeric>
+
+namespace svodag {
+
+namespace {
+
+constexpr int kGroupMax = 48;
+constexpr int kPermutations[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                     {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+
+// Coordinates (each < n) under t.
+std::array<int, 3> transformCoords(int t, std::array<int, 3> c, int n) {
+  const int* perm = kPermutations[t / 8];
+  std::array<int, 3> out{};
+  for (int i = 0; i < 3; ++i) {
+    out[i] = c[perm[i]];
+    if (t >> i & 1) out[i] = n - 1 - out[i];
+  }
+  return out;
+}
+
+struct Tables {
+  uint8_t octant[kGroupMax][8];
+  uint8_t brickBit[kGroupMax][64];
+  uint8_t compose[kGroupMax][kGroupMax];
+  uint8_t inverse[kGroupMax];
+
+  Tables() {
+    for (int t = 0; t < kGroupMax; ++t) {
+      for (int o = 0; o < 8; ++o) {
+        auto c = transformCoords(t, {o & 1, o >> 1 & 1, o >> 2 & 1}, 2);
+        octant[t][o] = uint8_t(c[0] | c[1] << 1 | c[2] << 2);
+      }
+      for (int b = 0; b < 64; ++b) {
+        const std::array<int, 3> in = {(b & 1) | (b >> 3 & 1) << 1,
+                                       (b >> 1 & 1) | (b >> 4 & 1) << 1,
+                                       (b >> 2 & 1) | (b >> 5 & 1) << 1};
+        auto c = transformCoords(t, in, 4);
+        brickBit[t][b] = uint8_t((c[0] & 1) | (c[1] & 1) << 1 | (c[2] & 1) << 2 | (c[0] >> 1) << 3 |
+                                 (c[1] >> 1) << 4 | (c[2] >> 1) << 5);
+      }
+    }
+    // The group acts faithfully on the cube's 8 corners, so the octant
+    // tables identify a transform.
+    for (int a = 0; a < kGroupMax; ++a)
+      for (int b = 0; b < kGroupMax; ++b)
+        for (int t = 0; t < kGroupMax; ++t) {
+          bool same = true;
+          for (int o = 0; o < 8 && same; ++o) same = octant[t][o] == octant[a][octant[b][o]];
+          if (same) compose[a][b] = uint8_t(t);
+        }
+    for (int t = 0; t < kGroupMax; ++t)
+      for (int u = 0; u < kGroupMax; ++u)
+        if (compose[t][u] == 0) inverse[t] = uint8_t(u);
+  }
+};
+
+const Tables& tables() {
+  static const Tables instance;
+  return instance;
+}
+
+// The least transform of the coset t * stabilizer: the one a reference
+// stores when the node is its own image under the stabilizer's members.
+uint8_t normalizedTransform(int t, uint64_t stabilizer) {
+  if (stabilizer == 1) return uint8_t(t);
+  const Tables& tab = tables();
+  int best = kGroupMax;
+  for (uint64_t s = stabilizer; s; s &= s - 1)
+    best = std::min<int>(best, tab.compose[t][std::countr_zero(s)]);
+  return uint8_t(best);
+}
+
+// An interior node as compared: child mask, then child << 8 | transform in
+// octant order, zero-padded (equal masks imply equal lengths).
+using NodeKey = std::array<uint64_t, 9>;
+
+NodeKey keyOf(uint8_t mask, const SymChild* kids) {
+  NodeKey key{};
+  key[0] = mask;
+  for (int i = 0, n = std::popcount(mask); i < n; ++i)
+    key[1 + i] = uint64_t(kids[i].node) << 8 | kids[i].transform;
+  return key;
+}
+
+// The node t(node), its references normalized against `stabBelow`.
+NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
+                       const std::vector<uint64_t>& stabBelow) {
+  const Tables& tab = tables();
+  std::array<uint64_t, 8> at{};
+  uint32_t newMask = 0;
+  int slot = 0;
+  for (int o = 0; o < 8; ++o) {
+    if (!(mask >> o & 1)) continue;
+    const int q = tab.octant[t][o];
+    newMask |= 1u << q;
+    const SymChild& kid = kids[slot++];
+    at[q] = uint64_t(kid.node) << 8 |
+            normalizedTransform(tab.compose[t][kid.transform], stabBelow[kid.node]);
+  }
+  NodeKey key{};
+  key[0] = newMask;
+  int n = 1;
+  for (int q = 0; q < 8; ++q)
+    if (newMask >> q & 1) key[n++] = at[q];
+  return key;
+}
+
+// Where a node falls in its class: the least image (the representative),
+// the least transform that maps the representative back onto the node, and
+// the representative's stabilizer.
+template <class Key>
+struct ClassOf {
+  Key representative{};
+  uint8_t transform = 0;
+  uint64_t stabilizer = 0;
+};
+
+template <class Key, class Image>
+ClassOf<Key> classOf(int groupSize, Image image) {
+  const Tables& tab = tables();
+  ClassOf<Key> out;
+  uint64_t least = 0;  // transforms giving the representative
+  for (int g = 0; g < groupSize; ++g) {
+    const Key k = image(g);
+    if (g == 0 || k < out.representative) {
+      out.representative = k;
+      least = uint64_t{1} << g;
+    } else if (k == out.representative) {
+      least |= uint64_t{1} << g;
+    }
+  }
+  const int g0 = std::countr_zero(least);
+  int transform = kGroupMax;
+  for (uint64_t a = least; a; a &= a - 1) {
+    const int g = std::countr_zero(a);
+    transform = std::min<int>(transform, tab.inverse[g]);
+    out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
+  }
+  out.transform = uint8_t(transform);
+  return out;
+}
+
+// Indices 0..n-1 of `keys` grouped by equal key, groups ascending: the
+// distinct keys, and each index's rank among them.
+template <class Key>
+std::vector<uint32_t> rankDistinct(const std::vector<Key>& keys, std::vector<Key>& distinct) {
+  std::vector<uint32_t> order(keys.size());
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
+  std::vector<uint32_t> rank(keys.size());
+  distinct.clear();
+  for (uint32_t i : order) {
+    if (distinct.empty() || distinct.back() != keys[i]) distinct.push_back(keys[i]);
+    rank[i] = uint32_t(distinct.size() - 1);
+  }
+  return rank;
+}
+
+void appendNode(SymLevel& level, const NodeKey& key) {
+  if (level.firstChild.empty()) level.firstChild.push_back(0);
+  level.masks.push_back(uint8_t(key[0]));
+  for (int i = 0, n = std::popcount(key[0]); i < n; ++i)
+    level.children.push_back({uint32_t(key[1 + i] >> 8), uint8_t(key[1 + i] & 0xff)});
+  level.firstChild.push_back(level.children.size());
+}
+
+uint64_t brickStabilizer(int groupSize, uint64_t mask) {
+  uint64_t stab = 0;
+  for (int s = 0; s < groupSize; ++s)
+    if (transformBrick(s, mask) == mask) stab |= uint64_t{1} << s;
+  return stab;
+}
+
+// Stabilizers of every node, per level (interior levels root first, leaves
+// last). Assumes a structurally valid DAG.
+std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
+  const int G = groupSize(dag.group);
+  std::vector<std::vector<uint64_t>> stabs(dag.levelCount());
+  for (uint64_t m : dag.leaves) stabs.back().push_back(brickStabilizer(G, m));
+  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
+    const SymLevel& level = dag.interior[l];
+    for (uint64_t i = 0; i < level.nodeCount(); ++i) {
+      const SymChild* kids = &level.children[level.firstChild[i]];
+      const NodeKey own = keyOf(level.masks[i], kids);
+      uint64_t stab = 0;
+      for (int s = 0; s < G; ++s)
+        if (transformedKey(s, level.masks[i], kids, stabs[l + 1]) == own) stab |= uint64_t{1} << s;
+      stabs[l].push_back(stab);
+    }
+  }
+  return stabs;
+}
+
+std::string levelName(const SymDag& dag, int l) {
+  return l == dag.levelCount() - 1 ? "leaf level" : "level " + std::to_string(l);
+}
+
+std::string structureFault(const SymDag& dag) {
+  const int G = groupSize(dag.group);
+  if (dag.group != SymmetryGroup::Reflections && dag.group != SymmetryGroup::Full)
+    return "unknown symmetry group of " + std::to_string(G) + " transforms";
+  if (dag.depth < kMinDepth || dag.depth > kMaxDepth || int(dag.interior.size()) != dag.depth - 2)
+    return "depth " + std::to_string(dag.depth) + " does not match " +
+           std::to_string(dag.interior.size()) + " interior levels";
+  if (dag.interior[0].nodeCount() != 1) return "level 0: the root level must hold exactly one node";
+  if (dag.rootTransform >= G)
+    return "root transform " + std::to_string(dag.rootTransform) + " is not in the group";
+  for (int l = 0; l < int(dag.interior.size()); ++l) {
+    const SymLevel& level = dag.interior[l];
+    const uint64_t below =
+        l + 1 < int(dag.interior.size()) ? dag.interior[l + 1].nodeCount() : dag.leaves.size();
+    const std::string where = "level " + std::to_string(l) + ": ";
+    if (level.firstChild.size() != level.nodeCount() + 1 || level.firstChild[0] != 0 ||
+        level.firstChild.back() != level.children.size())
+      return where + "child lists do not match the nodes";
+    for (uint64_t i = 0; i < level.nodeCount(); ++i) {
+      const std::string node = where + "node " + std::to_string(i);
+      if (level.masks[i] == 0) return node + " is empty";
+      if (level.firstChild[i + 1] < level.firstChild[i] ||
+          level.firstChild[i + 1] - level.firstChild[i] != uint64_t(std::popcount(level.masks[i])))
+        return node + ": its child count does not match its mask";
+      for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c) {
+        if (level.children[c].node >= below)
+          return node + ": child " + std::to_string(level.children[c].node) + " is out of range";
+        if (level.children[c].transform >= G)
+          return node + ": transform " + std::to_string(level.children[c].transform) +
+                 " is not in the group";
+      }
+    }
+  }
+  return {};
+}
+
+}  // namespace
+
+int transformBits(SymmetryGroup group) { return group == SymmetryGroup::Full ? 6 : 3; }
+
+int transformOctant(int t, int octant) { return tables().octant[t][octant]; }
+
+uint64_t transformBrick(int t, uint64_t mask) {
+  if (t == 0) return mask;
+  const uint8_t* to = tables().brickBit[t];
+  uint64_t out = 0;
+  for (; mask; mask &= mask - 1) out |= uint64_t{1} << to[std::countr_zero(mask)];
+  return out;
+}
+
+int composeTransforms(int a, int b) { return tables().compose[a][b]; }
+
+int inverseTransform(int t) { return tables().inverse[t]; }
+
+SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
+  const int G = groupSize(group);
+  SymDag out;
+  out.depth = dag.depth;
+  out.group = group;
+  out.interior.resize(dag.interior.size());
+
+  // below[ref]: the class and transform of the plain node at reference `ref`
+  // of the level below (a leaf index, or an interior node's word offset).
+  std::vector<SymChild> below(dag.leaves.size());
+  std::vector<uint64_t> stabBelow;
+  {
+    std::vector<uint64_t> reps(dag.leaves.size());
+    std::vector<uint8_t> transforms(dag.leaves.size());
+    for (size_t i = 0; i < dag.leaves.size(); ++i) {
+      const uint64_t m = dag.leaves[i];
+      auto c = classOf<uint64_t>(G, [&](int g) { return transformBrick(g, m); });
+      reps[i] = c.representative;
+      transforms[i] = c.transform;
+    }
+    const std::vector<uint32_t> rank = rankDistinct(reps, out.leaves);
+    for (size_t i = 0; i < reps.size(); ++i) below[i] = {rank[i], transforms[i]};
+    for (uint64_t m : out.leaves) stabBelow.push_back(brickStabilizer(G, m));
+  }
+
+  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
+    const std::span<const uint32_t> words = dag.interior[l];
+    std::vector<NodeKey> reps;
+    std::vector<uint8_t> transforms;
+    std::vector<uint64_t> stabs, offsets;
+    SymChild kids[8];
+    for (size_t at = 0; at < words.size();) {
+      const uint8_t mask = uint8_t(childMaskOf(words[at]));
+      const int n = std::popcount(mask);
+      for (int c = 0; c < n; ++c) kids[c] = below[words[at + 1 + c]];
+      auto cls =
+          classOf<NodeKey>(G, [&](int g) { return transformedKey(g, mask, kids, stabBelow); });
+      reps.push_back(cls.representative);
+      transforms.push_back(cls.transform);
+      stabs.push_back(cls.stabilizer);
+      offsets.push_back(at);
+      at += 1 + n;
+    }
+    std::vector<NodeKey> distinct;
+    const std::vector<uint32_t> rank = rankDistinct(reps, distinct);
+    for (const NodeKey& key : distinct) appendNode(out.interior[l], key);
+    below.assign(words.size(), {});
+    stabBelow.assign(distinct.size(), 0);
+    for (size_t i = 0; i < reps.size(); ++i) {
+      below[offsets[i]] = {rank[i], transforms[i]};
+      stabBelow[rank[i]] = stabs[i];
+    }
+  }
+  out.rootTransform = below.empty() ? 0 : below[0].transform;
+  return out;
+}
+
+Dag plainDagOf(const SymDag& dag) {
+  const Tables& tab = tables();
+  const std::vector<std::vector<uint64_t>> stabs = stabilizers(dag);
+  const int levels = dag.levelCount();
+  // The (node << 8 | transform) pairs the voxels reach, per level: each is
+  // one node of the plain DAG (distinct normalized pairs are distinct subtrees).
+  std::vector<std::vector<uint64_t>> pairs(levels);
+  pairs[0] = {dag.rootTransform};
+  for (int l = 0; l + 1 < levels; ++l) {
+    const SymLevel& level = dag.interior[l];
+    std::vector<uint64_t>& next = pairs[l + 1];
+    for (uint64_t p : pairs[l]) {
+      const uint64_t node = p >> 8;
+      const int t = int(p & 0xff);
+      for (uint64_t c = level.firstChild[node]; c < level.firstChild[node + 1]; ++c) {
+        const SymChild kid = level.children[c];
+        next.push_back(uint64_t(kid.node) << 8 |
+                       normalizedTransform(tab.compose[t][kid.transform], stabs[l + 1][kid.node]));
+      }
+    }
+    std::sort(next.begin(), next.end());
+    next.erase(std::unique(next.begin(), next.end()), next.end());
+  }
+
+  Dag out;
+  out.depth = dag.depth;
+  out.interior.resize(dag.interior.size());
+  // plainRef[i]: the plain reference of pair i of the level below.
+  std::vector<uint64_t> plainRef;
+  {
+    const std::vector<uint64_t>& leafPairs = pairs.back();
+    std::vector<uint64_t> masks(leafPairs.size());
+    for (size_t i = 0; i < leafPairs.size(); ++i)
+      masks[i] = transformBrick(int(leafPairs[i] & 0xff), dag.leaves[leafPairs[i] >> 8]);
+    std::vector<uint32_t> rank = rankDistinct(masks, out.leaves);
+    plainRef.assign(rank.begin(), rank.end());
+  }
+  for (int l = levels - 2; l >= 0; --l) {
+    const SymLevel& level = dag.interior[l];
+    const std::vector<uint64_t>& childPairs = pairs[l + 1];
+    std::vector<std::array<uint32_t, 9>> nodes;
+    for (uint64_t p : pairs[l]) {
+      const uint64_t node = p >> 8;
+      const int t = int(p & 0xff);
+      std::array<uint32_t, 8> at{};
+      uint32_t mask = 0;
+      uint64_t c = level.firstChild[node];
+      for (int o = 0; o < 8; ++o) {
+        if (!(level.masks[node] >> o & 1)) continue;
+        const SymChild kid = level.children[c++];
+        const uint64_t pair =
+            uint64_t(kid.node) << 8 |
+            normalizedTransform(tab.compose[t][kid.transform], stabs[l + 1][kid.node]);
+        const size_t j = size_t(std::lower_bound(childPairs.begin(), childPairs.end(), pair) -
+                                childPairs.begin());
+        const int q = tab.octant[t][o];
+        mask |= 1u << q;
+        at[q] = uint32_t(plainRef[j]);
+      }
+      std::array<uint32_t, 9> words{};
+      words[0] = mask;
+      int n = 1;
+      for (int q = 0; q < 8; ++q)
+        if (mask >> q & 1) words[n++] = at[q];
+      nodes.push_back(words);
+    }
+    std::vector<std::array<uint32_t, 9>> sorted;
+    const std::vector<uint32_t> rank = rankDistinct(nodes, sorted);
+    std::vector<uint64_t> offsets;
+    std::vector<uint32_t>& words = out.interior[l];
+    for (const auto& node : sorted) {
+      offsets.push_back(words.size());
+      words.insert(words.end(), node.begin(), node.begin() + 1 + std::popcount(node[0]));
+    }
+    plainRef.resize(rank.size());
+    for (size_t i = 0; i < rank.size(); ++i) plainRef[i] = offsets[rank[i]];
+  }
+  return out;
+}
+
+std::string findSymmetricMinimalityFault(const SymDag& dag) {
+  if (std::string fault = structureFault(dag); !fault.empty()) return fault;
+  const int G = groupSize(dag.group);
+  const int levels = dag.levelCount();
+  for (size_t i = 0; i < dag.leaves.size(); ++i) {
+    const std::string leaf = "leaf level: leaf " + std::to_string(i);
+    if (dag.leaves[i] == 0) return leaf + " is empty";
+    if (i > 0 && dag.leaves[i - 1] >= dag.leaves[i])
+      return leaf + " is not after leaf " + std::to_string(i - 1) +
+             " (levels must be sorted and hold no two equal nodes)";
+    for (int g = 1; g < G; ++g)
+      if (transformBrick(g, dag.leaves[i]) < dag.leaves[i])
+        return leaf + " is not the least of its class (transform " + std::to_string(g) +
+               " gives a smaller brick)";
+  }
+  const std::vector<std::vector<uint64_t>> stabs = stabilizers(dag);
+  for (int l = levels - 2; l >= 0; --l) {
+    const SymLevel& level = dag.interior[l];
+    std::vector<bool> referenced(
+        l + 2 == levels ? dag.leaves.size() : dag.interior[l + 1].nodeCount(), false);
+    NodeKey previous{};
+    for (uint64_t i = 0; i < level.nodeCount(); ++i) {
+      const std::string node = "level " + std::to_string(l) + ": node " + std::to_string(i);
+      const SymChild* kids = &level.children[level.firstChild[i]];
+      for (int c = 0, n = std::popcount(level.masks[i]); c < n; ++c) {
+        referenced[kids[c].node] = true;
+        if (normalizedTransform(kids[c].transform, stabs[l + 1][kids[c].node]) != kids[c].transform)
+          return node + ": transform " + std::to_string(kids[c].transform) +
+                 " of a child is not the least that gives that child (the child is symmetric)";
+      }
+      const NodeKey own = keyOf(level.masks[i], kids);
+      for (int g = 1; g < G; ++g)
+        if (transformedKey(g, level.masks[i], kids, stabs[l + 1]) < own)
+          return node + " is not the least of its class (transform " + std::to_string(g) +
+                 " gives a smaller node)";
+      if (i > 0 && !(previous < own))
+        return node + " is not after node " + std::to_string(i - 1) +
+               " (levels must be sorted and hold no two equal nodes)";
+      previous = own;
+    }
+    for (size_t i = 0; i < referenced.size(); ++i)
+      if (!referenced[i])
+        return levelName(dag, l + 1) + ": " + (l + 2 == levels ? "leaf " : "node ") +
+               std::to_string(i) + " is never referenced";
+  }
+  if (normalizedTransform(dag.rootTransform, stabs[0][0]) != dag.rootTransform)
+    return "root transform " + std::to_string(dag.rootTransform) +
+           " is not the least that gives the voxels";
+  return {};
+}
+
+}  // namespace svodag

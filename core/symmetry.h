@@ -1,0 +1,82 @@
+#pragma once
+// The DAG reduced under a group of cube symmetries (Villanueva et al. 2016
+// for the reflections; docs/compact.md): subtrees equal up to a reflection
+// or axis permutation are stored once, and each child reference carries the
+// transform that maps the stored node onto the child.
+//
+// A cube transform t (0 <= t < 48) is an axis permutation followed by
+// reflections: t = 8*permutation + reflections, coordinate i of the result is
+// coordinate perm[i] of the input, mirrored (n-1-c) when bit i of
+// `reflections` is set. Transforms 0..7 are the reflections alone, so the
+// reflection group is a prefix of the full one.
+//
+// Canonical form, level by level from the leaves up: every stored node is the
+// least of its class (leaves by mask; interior nodes by child mask, then
+// (child, transform) pairs in octant order as child << 8 | transform), each
+// level sorted strictly ascending, every node below the root referenced, and
+// every transform the least of those that give the same subtree (a node that
+// is its own mirror image can be reached by several). So the reduced DAG, and
+// every byte encoded from it, depends only on the voxel set and the group.
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/dag.h"
+
+namespace svodag {
+
+enum class SymmetryGroup : uint8_t {
+  Reflections = 8,  // the 8 mirror images (SSVDAG)
+  Full = 48,        // the 48 axis permutations with reflections
+};
+inline int groupSize(SymmetryGroup group) { return int(group); }
+// Bits a reference needs for a transform of the group: 3 or 6.
+int transformBits(SymmetryGroup group);
+
+// The octant (x | y<<1 | z<<2) that octant `octant` moves to under t.
+int transformOctant(int t, int octant);
+// The 4x4x4 brick (Morton bit order, docs/format.md section 2) under t.
+uint64_t transformBrick(int t, uint64_t mask);
+// compose(a, b) applies b first, then a.
+int composeTransforms(int a, int b);
+int inverseTransform(int t);
+
+struct SymChild {
+  uint32_t node = 0;      // index in the level below
+  uint8_t transform = 0;  // the child is transform(node)
+  friend bool operator==(const SymChild&, const SymChild&) = default;
+};
+
+struct SymLevel {
+  std::vector<uint8_t> masks;  // child mask of each node
+  std::vector<uint64_t>
+      firstChild;  // nodes + 1 entries: node i's children are [firstChild[i], firstChild[i+1])
+  std::vector<SymChild> children;  // in octant order within a node
+  uint64_t nodeCount() const { return masks.size(); }
+  friend bool operator==(const SymLevel&, const SymLevel&) = default;
+};
+
+struct SymDag {
+  int depth = kMinDepth;
+  SymmetryGroup group = SymmetryGroup::Reflections;
+  uint8_t rootTransform = 0;       // the voxels are rootTransform(root node)
+  std::vector<SymLevel> interior;  // depth-2 levels, root first
+  std::vector<uint64_t> leaves;    // canonical brick masks, ascending
+  int levelCount() const { return int(interior.size()) + 1; }
+  friend bool operator==(const SymDag&, const SymDag&) = default;
+};
+
+// The canonical reduction of a canonical plain DAG (not empty) under `group`.
+SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group);
+
+// The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
+// that findSymmetricMinimalityFault accepts).
+Dag plainDagOf(const SymDag& dag);
+
+// Empty when `dag` is structurally valid and canonical under its group;
+// otherwise the first fault, e.g. "level 3: node 5 is not the least of its
+// class (transform 4 gives a smaller node)".
+std::string findSymmetricMinimalityFault(const SymDag& dag);
+
+}  // namespace svodag

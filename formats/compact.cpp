@@ -1,0 +1,356 @@
+#include "formats/compact.h"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cstring>
+#include <numeric>
+
+#include "core/error.h"
+
+namespace svodag {
+
+namespace {
+
+int bytesFor(uint64_t value) { return std::max(1, (64 - std::countl_zero(value) + 7) / 8); }
+
+void putLittle(std::vector<uint8_t>& out, uint64_t value, int bytes) {
+  for (int i = 0; i < bytes; ++i) out.push_back(uint8_t(value >> (8 * i)));
+}
+
+uint64_t getLittle(const uint8_t* at, int bytes) {
+  uint64_t value = 0;
+  for (int i = 0; i < bytes; ++i) value |= uint64_t(at[i]) << (8 * i);
+  return value;
+}
+
+// The three widths that make a level's references smallest, given how many
+// references need 1..8 bytes; ties go to the lexicographically least.
+std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 9>& needing) {
+  int widest = 1;
+  for (int b = 1; b <= 8; ++b)
+    if (needing[b]) widest = b;
+  std::array<uint8_t, 3> best{};
+  uint64_t bestCost = UINT64_MAX;
+  for (int w1 = 1; w1 <= 8; ++w1)
+    for (int w2 = w1 + 1; w2 <= 8; ++w2)
+      for (int w3 = std::max(w2 + 1, widest); w3 <= 8; ++w3) {
+        uint64_t cost = 0;
+        for (int b = 1; b <= 8; ++b)
+          cost += needing[b] * uint64_t(b <= w1 ? w1 : b <= w2 ? w2 : w3);
+        if (cost < bestCost) {
+          bestCost = cost;
+          best = {uint8_t(w1), uint8_t(w2), uint8_t(w3)};
+        }
+      }
+  return best;
+}
+
+int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
+  const int needed = bytesFor(value);
+  for (int k = 0; k < 3; ++k)
+    if (needed <= widths[k]) return k + 1;
+  return 0;  // unreachable: the widest width covers every reference
+}
+
+// Each level's nodes in stored order: most referenced first, then canonical index.
+std::vector<std::vector<uint32_t>> storedOrder(const SymDag& dag) {
+  const int levels = dag.levelCount();
+  std::vector<std::vector<uint32_t>> order(levels);
+  order[0] = {0};
+  for (int l = 1; l < levels; ++l) {
+    const uint64_t n = l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount();
+    std::vector<uint64_t> count(n, 0);
+    for (const SymChild& c : dag.interior[l - 1].children) ++count[c.node];
+    order[l].resize(n);
+    std::iota(order[l].begin(), order[l].end(), 0u);
+    std::stable_sort(order[l].begin(), order[l].end(),
+                     [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
+  }
+  return order;
+}
+
+[[noreturn]] void fail(const std::string& name, int level, int levels, const std::string& fault) {
+  const std::string where = level < 0             ? "compact DAG"
+                            : level + 1 == levels ? "leaf level " + std::to_string(level)
+                                                  : "level " + std::to_string(level);
+  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
+}
+
+struct ParsedNode {
+  uint8_t mask = 0;
+  std::array<SymChild, 8> kids{};  // child index in the level below's stored order
+};
+
+}  // namespace
+
+uint64_t CompactLevels::bytes() const {
+  uint64_t total = 0;
+  for (const auto& level : levels) total += level.size();
+  return total;
+}
+
+CompactLevels encodeCompact(const SymDag& dag) {
+  const int levels = dag.levelCount();
+  const int tbits = transformBits(dag.group);
+  const std::vector<std::vector<uint32_t>> order = storedOrder(dag);
+  CompactLevels out;
+  out.depth = dag.depth;
+  out.levels.resize(levels);
+  out.nodes.resize(levels);
+
+  // referenceOf[i]: what a reference to canonical node i of the level below
+  // holds before the transform: its leaf index or its byte offset.
+  std::vector<uint64_t> referenceOf(dag.leaves.size());
+  {
+    std::vector<uint8_t>& bytes = out.levels.back();
+    for (size_t k = 0; k < order.back().size(); ++k) {
+      referenceOf[order.back()[k]] = k;
+      putLittle(bytes, dag.leaves[order.back()[k]], 8);
+    }
+    out.nodes.back() = dag.leaves.size();
+  }
+  for (int l = levels - 2; l >= 0; --l) {
+    const SymLevel& level = dag.interior[l];
+    auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
+    std::array<uint64_t, 9> needing{};
+    for (const SymChild& c : level.children) ++needing[bytesFor(valueOf(c))];
+    const std::array<uint8_t, 3> widths = chooseWidths(needing);
+
+    std::vector<uint8_t>& bytes = out.levels[l];
+    bytes = {widths[0],
+             widths[1],
+             widths[2],
+             uint8_t(groupSize(dag.group)),
+             uint8_t(l == 0 ? dag.rootTransform : 0),
+             0,
+             0,
+             0};
+    std::vector<uint64_t> offsetOf(level.nodeCount());
+    for (uint32_t i : order[l]) {
+      offsetOf[i] = bytes.size() - compact::kLevelPrefixBytes;
+      uint32_t header = 0;
+      std::array<int, 8> codes{};
+      int slot = 0;
+      for (int o = 0; o < 8; ++o) {
+        if (!(level.masks[i] >> o & 1)) continue;
+        codes[slot] = codeFor(widths, valueOf(level.children[level.firstChild[i] + slot]));
+        header |= uint32_t(codes[slot]) << (2 * o);
+        ++slot;
+      }
+      putLittle(bytes, header, 2);
+      for (int s = 0; s < slot; ++s)
+        putLittle(bytes, valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
+    }
+    out.nodes[l] = level.nodeCount();
+    referenceOf = std::move(offsetOf);
+  }
+  return out;
+}
+
+SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
+                    const std::vector<uint64_t>& nodes, const std::string& name) {
+  if (depth < kMinDepth || depth > kMaxDepth)
+    fail(name, -1, 0, "depth " + std::to_string(depth) + " is out of range");
+  const int count = depth - 1;
+  if (int(levels.size()) != count || int(nodes.size()) != count)
+    fail(name, -1, 0,
+         "depth " + std::to_string(depth) + " needs " + std::to_string(count) + " levels");
+
+  // The prefixes first: the group is that of the root level, and every level must repeat it.
+  int group = 0;
+  std::vector<std::array<uint8_t, 3>> widths(count - 1);
+  for (int l = 0; l + 1 < count; ++l) {
+    const std::span<const uint8_t> bytes = levels[l];
+    if (bytes.size() < compact::kLevelPrefixBytes)
+      fail(name, l, count, "shorter than its 8-byte prefix");
+    widths[l] = {bytes[0], bytes[1], bytes[2]};
+    if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
+          bytes[2] <= compact::kMaxReferenceBytes))
+      fail(name, l, count,
+           "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) + ", " +
+               std::to_string(bytes[2]) + " are not increasing within 1..8");
+    if (l == 0) group = bytes[3];
+    if (group != int(SymmetryGroup::Reflections) && group != int(SymmetryGroup::Full))
+      fail(name, l, count,
+           "symmetry group of " + std::to_string(group) + " transforms is unknown (8 or 48)");
+    if (bytes[3] != group) fail(name, l, count, "symmetry group differs from the root level's");
+    if (l > 0 && bytes[4] != 0) fail(name, l, count, "a root transform below the root level");
+    for (int b = 5; b < 8; ++b)
+      if (bytes[b] != 0) fail(name, l, count, "prefix byte " + std::to_string(b) + " is not zero");
+  }
+  const int tbits = transformBits(SymmetryGroup(group));
+
+  // Bottom-up in stored order: leaves, then each level's nodes with their
+  // children as indices into the level below's stored order.
+  const std::span<const uint8_t> leafBytes = levels.back();
+  if (leafBytes.size() % 8 != 0)
+    fail(name, count - 1, count,
+         "length " + std::to_string(leafBytes.size()) + " is not a multiple of 8");
+  if (leafBytes.size() / 8 != nodes.back())
+    fail(name, count - 1, count,
+         std::to_string(leafBytes.size() / 8) + " leaves, the table says " +
+             std::to_string(nodes.back()));
+  std::vector<uint64_t> storedLeaves(leafBytes.size() / 8);
+  for (size_t i = 0; i < storedLeaves.size(); ++i)
+    storedLeaves[i] = getLittle(&leafBytes[8 * i], 8);
+
+  std::vector<std::vector<ParsedNode>> parsed(count - 1);
+  std::vector<uint64_t> startsBelow;  // byte offsets of the level below's nodes, ascending
+  uint64_t nodesBelow = storedLeaves.size();
+  for (int l = count - 2; l >= 0; --l) {
+    const std::span<const uint8_t> bytes = levels[l];
+    std::vector<uint64_t> starts;
+    const uint64_t end = bytes.size() - compact::kLevelPrefixBytes;
+    const uint8_t* base = bytes.data() + compact::kLevelPrefixBytes;
+    for (uint64_t at = 0; at < end;) {
+      const std::string node = "node at byte " + std::to_string(at);
+      if (end - at < 2) fail(name, l, count, node + " is cut short");
+      const uint32_t header = uint32_t(getLittle(base + at, 2));
+      if (header == 0) fail(name, l, count, node + " is empty");
+      ParsedNode p;
+      uint64_t next = at + 2;
+      int slot = 0;
+      for (int o = 0; o < 8; ++o) {
+        const int code = int(header >> (2 * o) & 3);
+        if (code == 0) continue;
+        const int width = widths[l][code - 1];
+        if (end - next < uint64_t(width)) fail(name, l, count, node + " is cut short");
+        const uint64_t value = getLittle(base + next, width);
+        next += uint64_t(width);
+        const uint64_t transform = value & ((uint64_t{1} << tbits) - 1), reference = value >> tbits;
+        if (transform >= uint64_t(group))
+          fail(name, l, count,
+               node + ": transform " + std::to_string(transform) + " is not in the group");
+        uint64_t child = reference;
+        if (l + 2 == count) {
+          if (reference >= nodesBelow)
+            fail(name, l, count, node + ": leaf " + std::to_string(reference) + " is out of range");
+        } else {
+          auto it = std::lower_bound(startsBelow.begin(), startsBelow.end(), reference);
+          if (it == startsBelow.end() || *it != reference)
+            fail(name, l, count,
+                 node + ": reference " + std::to_string(reference) +
+                     " is not the start of a node of the level below");
+          child = uint64_t(it - startsBelow.begin());
+        }
+        p.mask |= uint8_t(1u << o);
+        p.kids[slot++] = {uint32_t(child), uint8_t(transform)};
+      }
+      starts.push_back(at);
+      parsed[l].push_back(p);
+      at = next;
+    }
+    if (parsed[l].size() != nodes[l])
+      fail(name, l, count,
+           std::to_string(parsed[l].size()) + " nodes, the table says " + std::to_string(nodes[l]));
+    if (parsed[l].empty()) fail(name, l, count, "holds no node");
+    startsBelow = std::move(starts);
+    nodesBelow = parsed[l].size();
+  }
+  if (parsed[0].size() != 1) fail(name, 0, count, "the root level must hold exactly one node");
+
+  // Canonical order, bottom-up: sort each level by content, children renamed.
+  SymDag dag;
+  dag.depth = depth;
+  dag.group = SymmetryGroup(group);
+  dag.rootTransform = levels[0][4];
+  dag.interior.resize(count - 1);
+  std::vector<uint32_t> canonicalOf(storedLeaves.size());
+  {
+    std::vector<uint32_t> byMask(storedLeaves.size());
+    std::iota(byMask.begin(), byMask.end(), 0u);
+    std::stable_sort(byMask.begin(), byMask.end(),
+                     [&](uint32_t a, uint32_t b) { return storedLeaves[a] < storedLeaves[b]; });
+    for (size_t k = 0; k < byMask.size(); ++k) {
+      canonicalOf[byMask[k]] = uint32_t(k);
+      dag.leaves.push_back(storedLeaves[byMask[k]]);
+    }
+  }
+  for (int l = count - 2; l >= 0; --l) {
+    std::vector<std::array<uint64_t, 9>> keys(parsed[l].size());
+    for (size_t i = 0; i < parsed[l].size(); ++i) {
+      const ParsedNode& p = parsed[l][i];
+      keys[i][0] = p.mask;
+      for (int s = 0, n = std::popcount(p.mask); s < n; ++s)
+        keys[i][1 + s] = uint64_t(canonicalOf[p.kids[s].node]) << 8 | p.kids[s].transform;
+    }
+    std::vector<uint32_t> byKey(keys.size());
+    std::iota(byKey.begin(), byKey.end(), 0u);
+    std::stable_sort(byKey.begin(), byKey.end(),
+                     [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
+    SymLevel& level = dag.interior[l];
+    level.firstChild.push_back(0);
+    canonicalOf.assign(keys.size(), 0);
+    for (size_t k = 0; k < byKey.size(); ++k) {
+      const auto& key = keys[byKey[k]];
+      canonicalOf[byKey[k]] = uint32_t(k);
+      level.masks.push_back(uint8_t(key[0]));
+      for (int s = 0, n = std::popcount(key[0]); s < n; ++s)
+        level.children.push_back({uint32_t(key[1 + s] >> 8), uint8_t(key[1 + s] & 0xff)});
+      level.firstChild.push_back(level.children.size());
+    }
+  }
+  if (std::string fault = findSymmetricMinimalityFault(dag); !fault.empty())
+    fail(name, -1, count, "not canonical: " + fault);
+
+  // What is left is the layout: the order of the nodes, the widths and the
+  // codes. It is canonical exactly when the writer gives the same bytes.
+  const CompactLevels again = encodeCompact(dag);
+  for (int l = 0; l < count; ++l) {
+    const std::span<const uint8_t> bytes = levels[l];
+    const std::vector<uint8_t>& expected = again.levels[l];
+    const auto [mine, theirs] =
+        std::mismatch(bytes.begin(), bytes.end(), expected.begin(), expected.end());
+    if (mine != bytes.end() || theirs != expected.end())
+      fail(name, l, count,
+           "byte " + std::to_string(mine - bytes.begin()) +
+               " differs from the canonical layout (nodes by reference count, least widths, "
+               "shortest codes)");
+  }
+  return dag;
+}
+
+std::string compactEncodingKey(SymmetryGroup group) {
+  return group == SymmetryGroup::Full ? "compact_full" : "compact_reflections";
+}
+
+std::string compactEncodingName(SymmetryGroup group) {
+  return group == SymmetryGroup::Full ? "compact DAG, 48 transforms" : "compact DAG, 8 reflections";
+}
+
+std::vector<uint8_t> compactBuffer(const CompactLevels& levels) {
+  std::vector<uint8_t> out;
+  putLittle(out, uint64_t(levels.depth), 8);
+  for (size_t l = 0; l < levels.levels.size(); ++l) {
+    putLittle(out, levels.levels[l].size(), 8);
+    putLittle(out, levels.nodes[l], 8);
+  }
+  for (const auto& level : levels.levels) out.insert(out.end(), level.begin(), level.end());
+  return out;
+}
+
+SymDag parseCompactBuffer(std::span<const uint8_t> bytes, const std::string& name) {
+  if (bytes.size() < 8) fail(name, -1, 0, "shorter than its 8-byte depth");
+  const uint64_t depth = getLittle(bytes.data(), 8);
+  if (depth < uint64_t(kMinDepth) || depth > uint64_t(kMaxDepth))
+    fail(name, -1, 0, "depth " + std::to_string(depth) + " is out of range");
+  const uint64_t count = depth - 1;
+  if ((bytes.size() - 8) / 16 < count) fail(name, -1, 0, "the level table is cut short");
+  uint64_t at = 8 + 16 * count;
+  std::vector<std::span<const uint8_t>> levels;
+  std::vector<uint64_t> nodes;
+  for (uint64_t l = 0; l < count; ++l) {
+    const uint64_t length = getLittle(&bytes[8 + 16 * l], 8);
+    if (length > bytes.size() - at)
+      fail(name, int(l), int(count), "runs past the end of the buffer");
+    levels.push_back(bytes.subspan(at, length));
+    nodes.push_back(getLittle(&bytes[16 + 16 * l], 8));
+    at += length;
+  }
+  if (at != bytes.size())
+    fail(name, -1, 0, std::to_string(bytes.size() - at) + " bytes after the last level");
+  return parseCompact(int(depth), levels, nodes, name);
+}
+
+}  // namespace svodag

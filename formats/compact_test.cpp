@@ -1,0 +1,187 @@
+#include "formats/compact.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include "core/error.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "pipeline/reduce.h"
+#include "tests/support/voxel_sets.h"
+
+namespace svodag {
+
+namespace {
+
+constexpr SymmetryGroup kGroups[] = {SymmetryGroup::Reflections, SymmetryGroup::Full};
+
+std::vector<std::span<const uint8_t>> spansOf(const CompactLevels& c) {
+  std::vector<std::span<const uint8_t>> out;
+  for (const auto& level : c.levels) out.emplace_back(level);
+  return out;
+}
+
+// plain -> reduced -> bytes -> parsed -> plain, each step checked.
+void expectRoundTrip(const Dag& dag, SymmetryGroup g, const std::string& what) {
+  const SymDag sym = symmetricDagOf(dag.view(), g);
+  const CompactLevels bytes = encodeCompact(sym);
+  EXPECT_EQ(encodeCompact(sym).levels, bytes.levels) << what << ": deterministic";
+  const SymDag parsed = parseCompact(dag.depth, spansOf(bytes), bytes.nodes, what);
+  EXPECT_EQ(parsed, sym) << what;
+  EXPECT_EQ(plainDagOf(parsed), dag) << what;
+  const std::vector<uint8_t> buffer = compactBuffer(bytes);
+  EXPECT_EQ(buffer.size(), 8 + 16 * bytes.levels.size() + bytes.bytes());
+  EXPECT_EQ(parseCompactBuffer(buffer, what), sym) << what;
+}
+
+std::string faultOf(std::vector<uint8_t> buffer) {
+  try {
+    parseCompactBuffer(buffer, "x.bin");
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Format);
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(Compact, RoundTripOnRandomVoxelSets) {
+  for (int depth : {3, 4, 6, 9})
+    for (uint64_t seed = 1; seed <= 3; ++seed)
+      for (SymmetryGroup g : kGroups)
+        expectRoundTrip(reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed))), g,
+                        "depth " + std::to_string(depth) + " seed " + std::to_string(seed) +
+                            " group " + std::to_string(groupSize(g)));
+}
+
+TEST(Compact, RoundTripOnARealScanAndSmallerThanThePlainDag) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("svodag-compact-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.output = (dir / "bunny.svdag").string();
+  o.depth = 9;
+  o.threads = 2;
+  buildInMemory(o);
+  const SvdagFile file = SvdagFile::open(o.output);
+  Dag dag;
+  dag.depth = file.contents().dag.depth;
+  for (auto level : file.contents().dag.interior)
+    dag.interior.emplace_back(level.begin(), level.end());
+  dag.leaves.assign(file.contents().dag.leaves.begin(), file.contents().dag.leaves.end());
+  uint64_t plainBytes = dag.leaves.size() * 8;
+  for (const auto& level : dag.interior) plainBytes += level.size() * 4;
+  for (SymmetryGroup g : kGroups) {
+    expectRoundTrip(dag, g, "bunny group " + std::to_string(groupSize(g)));
+    EXPECT_LT(encodeCompact(symmetricDagOf(dag.view(), g)).bytes(), plainBytes * 3 / 4)
+        << groupSize(g);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Compact, HostileBuffersAreRefusedWithTheirPlace) {
+  const SymDag sym = symmetricDagOf(
+      reduceToDag(buildSvo(testing::randomSurfaceVoxels(6, 7))).view(), SymmetryGroup::Reflections);
+  const CompactLevels levels = encodeCompact(sym);
+  const std::vector<uint8_t> good = compactBuffer(levels);
+  ASSERT_EQ(faultOf(good), "");
+  const size_t table = 8 + 16 * levels.levels.size();
+  const size_t level1 = table + levels.levels[0].size();  // level 1's prefix
+  const size_t leafLevel = good.size() - levels.levels.back().size();
+
+  EXPECT_EQ(faultOf({}), "x.bin: compact DAG: shorter than its 8-byte depth");
+  {
+    auto bad = good;
+    bad[0] = 40;
+    EXPECT_EQ(faultOf(bad), "x.bin: compact DAG: depth 40 is out of range");
+  }
+  {
+    auto bad = good;
+    bad.pop_back();
+    EXPECT_NE(faultOf(bad).find("runs past the end of the buffer"), std::string::npos)
+        << faultOf(bad);
+  }
+  {
+    auto bad = good;
+    bad.push_back(0);
+    EXPECT_EQ(faultOf(bad), "x.bin: compact DAG: 1 bytes after the last level");
+  }
+  {
+    auto bad = good;
+    bad[level1 + 1] = bad[level1];  // widths not increasing
+    EXPECT_NE(faultOf(bad).find("x.bin: level 1: reference widths"), std::string::npos)
+        << faultOf(bad);
+  }
+  {
+    auto bad = good;
+    bad[level1 + 3] = 48;
+    EXPECT_EQ(faultOf(bad), "x.bin: level 1: symmetry group differs from the root level's");
+  }
+  {
+    auto bad = good;
+    bad[table + 3] = 7;
+    EXPECT_EQ(faultOf(bad), "x.bin: level 0: symmetry group of 7 transforms is unknown (8 or 48)");
+  }
+  {
+    auto bad = good;
+    bad[level1 + 6] = 1;
+    EXPECT_EQ(faultOf(bad), "x.bin: level 1: prefix byte 6 is not zero");
+  }
+  {
+    auto bad = good;
+    bad[level1 + 8] = 0, bad[level1 + 9] = 0;  // the first node of level 1 made empty
+    EXPECT_EQ(faultOf(bad), "x.bin: level 1: node at byte 0 is empty");
+  }
+  {
+    auto bad = good;
+    bad[leafLevel] ^= 1;  // a leaf changed: no longer the canonical one (or no longer sorted)
+    EXPECT_NE(faultOf(bad).find("x.bin: compact DAG: not canonical: leaf level"), std::string::npos)
+        << faultOf(bad);
+  }
+  {
+    auto bad = good;
+    for (size_t i = 0; i < 8; ++i) bad[leafLevel + i] = 0;
+    EXPECT_NE(faultOf(bad).find("leaf 0 is empty"), std::string::npos) << faultOf(bad);
+  }
+  {
+    // The table's node count of the leaf level (its second u64).
+    auto bad = good;
+    bad[8 + 16 * (levels.levels.size() - 1) + 8] ^= 1;
+    EXPECT_NE(faultOf(bad).find("leaves, the table says"), std::string::npos) << faultOf(bad);
+  }
+  {
+    // Every byte of the levels flipped in turn: refused as Format, or (a
+    // flip can make another valid DAG) read as one whose bytes are these.
+    for (size_t at = table; at < good.size(); ++at) {
+      auto bad = good;
+      bad[at] ^= 0x10;
+      try {
+        const SymDag other = parseCompactBuffer(bad, "x.bin");
+        EXPECT_EQ(compactBuffer(encodeCompact(other)), bad) << "byte " << at;
+      } catch (const Error& e) {
+        EXPECT_EQ(e.kind(), ErrorKind::Format) << "byte " << at;
+      }
+    }
+  }
+}
+
+TEST(Compact, ReferencesUseTheShortestWidth) {
+  // The first node of each level is its most referenced: its references from
+  // the level above are the shortest code.
+  const SymDag sym = symmetricDagOf(
+      reduceToDag(buildSvo(testing::randomSurfaceVoxels(9, 2))).view(), SymmetryGroup::Full);
+  const CompactLevels c = encodeCompact(sym);
+  for (size_t l = 0; l + 1 < c.levels.size(); ++l) {
+    const auto& bytes = c.levels[l];
+    EXPECT_LT(bytes[0], bytes[1]);
+    EXPECT_LT(bytes[1], bytes[2]);
+    EXPECT_EQ(bytes[3], 48);
+  }
+  EXPECT_EQ(c.levels[0][4], sym.rootTransform);
+}
+
+}  // namespace svodag
