@@ -13,6 +13,7 @@
 #include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
 #include "formats/svdag.h"
@@ -27,7 +28,10 @@ int runInfo(const std::string& path) {
   const SvdagContents& c = file.contents();
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
-  std::printf("format      .svdag version 1\n");
+  if (c.symmetryGroup)
+    std::printf("format      .svdag version 2, compact levels reduced under %d cube transforms\n", c.symmetryGroup);
+  else
+    std::printf("format      .svdag version 1\n");
   std::printf("depth       %d (%llu^3 voxels)\n", c.dag.depth, static_cast<unsigned long long>(uint64_t{1} << c.dag.depth));
   std::printf("origin      %.17g %.17g %.17g\n", c.transform.origin[0], c.transform.origin[1], c.transform.origin[2]);
   std::printf("voxel size  %.17g\n", c.transform.voxelSize);
@@ -48,8 +52,20 @@ int runVerify(const std::string& path) {
   const SvdagFile file = SvdagFile::open(path);  // structure, checksums, references
   const std::string fault = findMinimalityFault(file.contents().dag);
   if (!fault.empty()) throw Error(ErrorKind::Format, path + ": not a minimal canonical DAG: " + fault);
-  std::printf("%s: valid (%llu voxels, minimal DAG)\n", path.c_str(), static_cast<unsigned long long>(file.contents().voxelCount));
+  // A compact file's reader has checked its minimality under its group.
+  const std::string under = file.contents().symmetryGroup ? ", minimal under " + std::to_string(file.contents().symmetryGroup) + " cube transforms" : "";
+  std::printf("%s: valid (%llu voxels, minimal DAG%s)\n", path.c_str(), static_cast<unsigned long long>(file.contents().voxelCount), under.c_str());
   return 0;
+}
+
+// The file's DAG again, plain or compact, with the same transform and metadata.
+void writeEncoded(const std::string& in, const std::string& out, const std::string& encoding, int symmetry) {
+  const SvdagFile file = SvdagFile::open(in);
+  const SvdagContents& c = file.contents();
+  if (encoding == "plain")
+    writeSvdag(out, c.dag, c.transform, c.metadataJson);
+  else
+    writeCompactSvdag(out, c.dag, symmetry == 8 ? SymmetryGroup::Reflections : SymmetryGroup::Full, c.transform, c.metadataJson);
 }
 
 void printReport(const BuildOptions& build, const BuildReport& r) {
@@ -71,7 +87,12 @@ void printReport(const BuildOptions& build, const BuildReport& r) {
 // Exit codes (docs/cli.md): 0 done; 6 done, but some inputs were left out.
 constexpr int kSomeInputsLeftOut = 6;
 
-int runBuild(const BuildOptions& build) {
+struct EncodingChoice {
+  std::string name = "plain";  // plain or compact
+  int symmetry = 48;           // 8 or 48, for compact
+};
+
+int runBuild(const BuildOptions& build, const EncodingChoice& encoding) {
   // An interrupted build has no output yet (it is written atomically), so
   // its rerun gets past this; one killed after the rename, before it
   // cleaned up, finds its output finished.
@@ -87,12 +108,17 @@ int runBuild(const BuildOptions& build) {
   }
   const BuildReport r = svodag::build(build);
   printReport(build, r);
+  if (encoding.name != "plain") {
+    writeEncoded(build.output, build.output, encoding.name, encoding.symmetry);
+    std::fprintf(stderr, "%s: rewritten with compact levels, %llu bytes\n", build.output.c_str(),
+                 static_cast<unsigned long long>(std::filesystem::file_size(build.output)));
+  }
   return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
 }
 
 // --each: one build per input; a failed input is reported at the end and
 // the others go on (unless --strict).
-int runBuildEach(const BuildOptions& batch) {
+int runBuildEach(const BuildOptions& batch, const EncodingChoice& encoding) {
   std::filesystem::create_directories(batch.output);
   std::vector<std::string> failures;
   int worst = 0;
@@ -102,7 +128,7 @@ int runBuildEach(const BuildOptions& batch) {
     one.output = (std::filesystem::path(batch.output) / std::filesystem::path(input).stem()).string() + ".svdag";
     if (!batch.workDir.empty()) one.workDir = (std::filesystem::path(batch.workDir) / std::filesystem::path(input).stem()).string();
     try {
-      runBuild(one);
+      runBuild(one, encoding);
     } catch (const Error& e) {
       if (batch.strict) throw;
       failures.push_back(input + ": " + e.what());
@@ -150,6 +176,14 @@ int main(int argc, char** argv) {
   std::string maxDisk;
   buildCmd->add_option("--max-voxels", build.maxVoxels, "stop the build (exit 7) once its tiles hold more voxels than this (default: no limit)");
   buildCmd->add_option("--max-disk", maxDisk, "stop the build (exit 7) before its work directory holds more than this, e.g. 20G (default: no limit)");
+  EncodingChoice encoding;
+  auto addEncodingOptions = [&](CLI::App* cmd) {
+    cmd->add_option("--encoding", encoding.name, "plain (default: version 1) or compact (version 2, docs/compact.md)")
+        ->check(CLI::IsMember({"plain", "compact"}));
+    cmd->add_option("--symmetry", encoding.symmetry, "compact: reduce under 8 reflections or all 48 cube transforms (default)")
+        ->check(CLI::IsMember({8, 48}));
+  };
+  addEncodingOptions(buildCmd);
   bool each = false;
   buildCmd->add_flag("--each", each, "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
 
@@ -185,10 +219,11 @@ int main(int argc, char** argv) {
   RenderCommand renderCommand;
   addRenderCommand(app, renderCommand);
   std::string in, out;
-  auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY");
-  convertCmd->add_option("input", in, "the mesh")->required();
-  convertCmd->add_option("-o,--output", out, "the .ply file")->required();
+  auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY, or a .svdag in another encoding");
+  convertCmd->add_option("input", in, "the mesh, or a .svdag file")->required();
+  convertCmd->add_option("-o,--output", out, "the .ply file, or the .svdag file")->required();
   convertCmd->add_flag("-f,--force", force, "replace the output if it exists");
+  addEncodingOptions(convertCmd);
 
   if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
 
@@ -198,7 +233,7 @@ int main(int argc, char** argv) {
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
       if (!maxDisk.empty()) build.maxDisk = parseByteSize(maxDisk, "--max-disk");
-      return each ? runBuildEach(build) : runBuild(build);
+      return each ? runBuildEach(build, encoding) : runBuild(build, encoding);
     }
     if (*planCmd) {
       if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
@@ -244,7 +279,15 @@ int main(int argc, char** argv) {
     if (*verifyCmd) return runVerify(path);
     if (vdbCommands.chosen()) runSiblingInstead("svodag-vdb", argv);
     if (renderCommand.chosen()) runSiblingInstead("svodag-render", argv);
+    if (*convertCmd && std::filesystem::path(in).extension() == ".svdag") {
+      refuseToReplace(out, force);
+      if (convertCmd->count("--encoding") == 0) throw Error(ErrorKind::Usage, in + ": convert of a .svdag needs --encoding plain or compact");
+      writeEncoded(in, out, encoding.name, encoding.symmetry);
+      return 0;
+    }
     if (*convertCmd) {
+      if (convertCmd->count("--encoding") || convertCmd->count("--symmetry"))
+        throw Error(ErrorKind::Usage, in + ": --encoding and --symmetry are for a .svdag input");
       refuseToReplace(out, force);
       const InputFile input(in);  // refused before its extension is looked at if it is not a regular file
       std::vector<std::string> warnings;

@@ -10,3 +10,7 @@ add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh
 find_package(embree 3 REQUIRED)
 add_executable(trace_bench trace/trace_bench.cpp trace/embree_peer.cpp trace/vdb_peer.cpp)
 target_link_libraries(trace_bench PRIVATE svodag::image svodag::render svodag::pipeline svodag::formats embree OpenVDB::openvdb Threads::Threads)
+
+# The compact encoding against SymVox: bench/compact/run.sh.
+add_executable(compact_bench compact/compact_bench.cpp)
+target_link_libraries(compact_bench PRIVATE svodag::formats nlohmann_json::nlohmann_json)

@@ -5,6 +5,8 @@
 #include <bit>
 #include <numeric>
 
+#include "core/error.h"
+
 namespace svodag {
 
 namespace {
@@ -312,7 +314,7 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
   return out;
 }
 
-Dag plainDagOf(const SymDag& dag) {
+Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
   const Tables& tab = tables();
   const std::vector<std::vector<uint64_t>> stabs = stabilizers(dag);
   const int levels = dag.levelCount();
@@ -320,6 +322,7 @@ Dag plainDagOf(const SymDag& dag) {
   // one node of the plain DAG (distinct normalized pairs are distinct subtrees).
   std::vector<std::vector<uint64_t>> pairs(levels);
   pairs[0] = {dag.rootTransform};
+  uint64_t total = 1;
   for (int l = 0; l + 1 < levels; ++l) {
     const SymLevel& level = dag.interior[l];
     std::vector<uint64_t>& next = pairs[l + 1];
@@ -334,6 +337,10 @@ Dag plainDagOf(const SymDag& dag) {
     }
     std::sort(next.begin(), next.end());
     next.erase(std::unique(next.begin(), next.end()), next.end());
+    total += next.size();
+    if (total > maxNodes)
+      throw Error(ErrorKind::Usage, what + ": its plain DAG would hold more than " + std::to_string(maxNodes) +
+                                        " nodes, more than this machine's memory allows");
   }
 
   Dag out;

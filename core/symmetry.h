@@ -71,8 +71,10 @@ struct SymDag {
 SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group);
 
 // The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
-// that findSymmetricMinimalityFault accepts).
-Dag plainDagOf(const SymDag& dag);
+// that findSymmetricMinimalityFault accepts). A few bytes of reduced DAG can
+// stand for 48 times as many plain nodes: past `maxNodes` plain nodes it
+// throws Error (Usage) naming `what`.
+Dag plainDagOf(const SymDag& dag, uint64_t maxNodes = UINT64_MAX, const std::string& what = "DAG");
 
 // Empty when `dag` is structurally valid and canonical under its group;
 // otherwise the first fault, e.g. "level 3: node 5 is not the least of its

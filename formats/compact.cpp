@@ -1,5 +1,7 @@
 #include "formats/compact.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -12,8 +14,6 @@ namespace svodag {
 
 namespace {
 
-int bytesFor(uint64_t value) { return std::max(1, (64 - std::countl_zero(value) + 7) / 8); }
-
 void putLittle(std::vector<uint8_t>& out, uint64_t value, int bytes) {
   for (int i = 0; i < bytes; ++i) out.push_back(uint8_t(value >> (8 * i)));
 }
@@ -24,20 +24,24 @@ uint64_t getLittle(const uint8_t* at, int bytes) {
   return value;
 }
 
-// The three widths that make a level's references smallest, given how many
-// references need 1..8 bytes; ties go to the lexicographically least.
-std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 9>& needing) {
+int bitsFor(uint64_t value) { return std::max(1, 64 - std::countl_zero(value)); }
+
+// The three widths, in bits, that make a level's references smallest, given
+// how many references need 1..64 bits; ties go to the lexicographically least.
+std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing) {
+  std::array<uint64_t, 65> atMost{};  // references needing at most b bits
   int widest = 1;
-  for (int b = 1; b <= 8; ++b)
+  for (int b = 1; b <= 64; ++b) {
+    atMost[b] = atMost[b - 1] + needing[b];
     if (needing[b]) widest = b;
+  }
   std::array<uint8_t, 3> best{};
   uint64_t bestCost = UINT64_MAX;
-  for (int w1 = 1; w1 <= 8; ++w1)
-    for (int w2 = w1 + 1; w2 <= 8; ++w2)
-      for (int w3 = std::max(w2 + 1, widest); w3 <= 8; ++w3) {
-        uint64_t cost = 0;
-        for (int b = 1; b <= 8; ++b)
-          cost += needing[b] * uint64_t(b <= w1 ? w1 : b <= w2 ? w2 : w3);
+  for (int w1 = 1; w1 <= 62; ++w1)
+    for (int w2 = w1 + 1; w2 <= 63; ++w2)
+      for (int w3 = std::max(w2 + 1, widest); w3 <= 64; ++w3) {
+        const uint64_t cost = atMost[w1] * uint64_t(w1) + (atMost[w2] - atMost[w1]) * uint64_t(w2) +
+                              (atMost[64] - atMost[w2]) * uint64_t(w3);
         if (cost < bestCost) {
           bestCost = cost;
           best = {uint8_t(w1), uint8_t(w2), uint8_t(w3)};
@@ -47,10 +51,32 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 9>& needing) {
 }
 
 int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
-  const int needed = bytesFor(value);
+  const int needed = bitsFor(value);
   for (int k = 0; k < 3; ++k)
     if (needed <= widths[k]) return k + 1;
   return 0;  // unreachable: the widest width covers every reference
+}
+
+// A node's bits, least significant first, padded with zero bits to a byte.
+class BitWriter {
+ public:
+  explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
+  void put(uint64_t value, int bits) {
+    for (int i = 0; i < bits; ++i, ++used_) {
+      if (used_ % 8 == 0) out_.push_back(0);
+      out_.back() |= uint8_t((value >> i & 1) << (used_ % 8));
+    }
+  }
+
+ private:
+  std::vector<uint8_t>& out_;
+  uint64_t used_ = 0;
+};
+
+uint64_t getBits(const uint8_t* base, uint64_t bit, int bits) {
+  uint64_t value = 0;
+  for (int i = 0; i < bits; ++i, ++bit) value |= uint64_t(base[bit / 8] >> (bit % 8) & 1) << i;
+  return value;
 }
 
 // Each level's nodes in stored order: most referenced first, then canonical index.
@@ -113,8 +139,8 @@ CompactLevels encodeCompact(const SymDag& dag) {
   for (int l = levels - 2; l >= 0; --l) {
     const SymLevel& level = dag.interior[l];
     auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
-    std::array<uint64_t, 9> needing{};
-    for (const SymChild& c : level.children) ++needing[bytesFor(valueOf(c))];
+    std::array<uint64_t, 65> needing{};
+    for (const SymChild& c : level.children) ++needing[bitsFor(valueOf(c))];
     const std::array<uint8_t, 3> widths = chooseWidths(needing);
 
     std::vector<uint8_t>& bytes = out.levels[l];
@@ -138,9 +164,10 @@ CompactLevels encodeCompact(const SymDag& dag) {
         header |= uint32_t(codes[slot]) << (2 * o);
         ++slot;
       }
-      putLittle(bytes, header, 2);
+      BitWriter bits(bytes);
+      bits.put(header, 16);
       for (int s = 0; s < slot; ++s)
-        putLittle(bytes, valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
+        bits.put(valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
     }
     out.nodes[l] = level.nodeCount();
     referenceOf = std::move(offsetOf);
@@ -166,10 +193,10 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
       fail(name, l, count, "shorter than its 8-byte prefix");
     widths[l] = {bytes[0], bytes[1], bytes[2]};
     if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
-          bytes[2] <= compact::kMaxReferenceBytes))
+          bytes[2] <= compact::kMaxReferenceBits))
       fail(name, l, count,
            "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) + ", " +
-               std::to_string(bytes[2]) + " are not increasing within 1..8");
+               std::to_string(bytes[2]) + " are not increasing within 1..64 bits");
     if (l == 0) group = bytes[3];
     if (group != int(SymmetryGroup::Reflections) && group != int(SymmetryGroup::Full))
       fail(name, l, count,
@@ -209,15 +236,15 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
       const uint32_t header = uint32_t(getLittle(base + at, 2));
       if (header == 0) fail(name, l, count, node + " is empty");
       ParsedNode p;
-      uint64_t next = at + 2;
+      uint64_t bit = 8 * at + 16;  // the bit after the header
       int slot = 0;
       for (int o = 0; o < 8; ++o) {
         const int code = int(header >> (2 * o) & 3);
         if (code == 0) continue;
         const int width = widths[l][code - 1];
-        if (end - next < uint64_t(width)) fail(name, l, count, node + " is cut short");
-        const uint64_t value = getLittle(base + next, width);
-        next += uint64_t(width);
+        if (8 * end - bit < uint64_t(width)) fail(name, l, count, node + " is cut short");
+        const uint64_t value = getBits(base, bit, width);
+        bit += uint64_t(width);
         const uint64_t transform = value & ((uint64_t{1} << tbits) - 1), reference = value >> tbits;
         if (transform >= uint64_t(group))
           fail(name, l, count,
@@ -239,7 +266,7 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
       }
       starts.push_back(at);
       parsed[l].push_back(p);
-      at = next;
+      at = (bit + 7) / 8;
     }
     if (parsed[l].size() != nodes[l])
       fail(name, l, count,
@@ -309,6 +336,34 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
                "shortest codes)");
   }
   return dag;
+}
+
+std::shared_ptr<const Dag> decodeCompactLevels(int depth,
+                                               const std::vector<std::span<const uint8_t>>& levels,
+                                               const std::vector<uint64_t>& nodes,
+                                               const std::string& name, int& group) {
+  const SymDag dag = parseCompact(depth, levels, nodes, name);
+  group = groupSize(dag.group);
+  // About 48 bytes a plain node while it is expanded (pairs, words, order).
+  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+  return std::make_shared<const Dag>(plainDagOf(dag, uint64_t(0.5 * memory / 48), name));
+}
+
+uint64_t writeCompactSvdag(const std::string& path, const DagView& dag, SymmetryGroup group,
+                           const WorldTransform& transform, const std::string& metadataJson,
+                           WriteOptions write) {
+  if (dag.interior.empty() || dag.interior[0].empty())
+    throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
+  if (const std::string fault = findMinimalityFault(dag); !fault.empty())
+    throw Error(ErrorKind::Internal,
+                path + ": refusing to write a DAG that is not minimal: " + fault);
+  const CompactLevels compact = encodeCompact(symmetricDagOf(dag, group));
+  std::vector<LevelSource> levels;
+  for (size_t l = 0; l < compact.levels.size(); ++l)
+    levels.push_back({compact.levels[l], {}, compact.nodes[l]});
+  write.symmetryGroup = groupSize(group);
+  return writeSvdagLevels(path, dag.depth, levels, transform, countTree(dag).voxels, metadataJson,
+                          write);
 }
 
 std::string compactEncodingKey(SymmetryGroup group) {

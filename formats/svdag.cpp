@@ -16,6 +16,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
 
@@ -170,9 +171,10 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   }
   // The version comes before the checksum: a later version may lay out its
   // header differently, and "unknown version" is the useful message then.
-  if (header.version != kVersion)
-    fail(name, "header", "unknown version " + std::to_string(header.version) + " (this reader knows version " +
-                             std::to_string(kVersion) + ")");
+  if (header.version != kVersion && header.version != kVersionCompact)
+    fail(name, "header", "unknown version " + std::to_string(header.version) + " (this reader knows versions " +
+                             std::to_string(kVersion) + " and " + std::to_string(kVersionCompact) + ")");
+  const bool compactLevels = header.version == kVersionCompact;
   if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
     fail(name, "header", "checksum mismatch: the header is corrupt");
   if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
@@ -201,7 +203,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   for (uint32_t i = 0; i < header.sectionCount; ++i) {
     const SectionEntry& e = table[i];
     const std::string where = sectionName(i, depth);
-    const uint32_t expectedKind = i + 1 < levelCount ? kInteriorLevel : i + 1 == levelCount ? kLeafLevel : kMetadata;
+    uint32_t expectedKind = i + 1 < levelCount ? kInteriorLevel : i + 1 == levelCount ? kLeafLevel : kMetadata;
+    if (compactLevels && expectedKind != kMetadata) expectedKind = expectedKind == kInteriorLevel ? kCompactInteriorLevel : kCompactLeafLevel;
     if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
       fail(name, where, "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) +
                             " where kind " + std::to_string(expectedKind) + " is expected (levels root first, then metadata)");
@@ -218,7 +221,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
       fail(name, where, "file is truncated: the section of " + std::to_string(e.length) + " bytes starts at byte " +
                             std::to_string(e.offset) + " of a " + std::to_string(bytes.size()) + "-byte file");
     if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
-    const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel ? 8 : 1;
+    const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel || expectedKind == kCompactLeafLevel ? 8 : 1;
     if (expectedKind == kMetadata && e.itemCount != e.length)
       fail(name, where, "item count " + std::to_string(e.itemCount) + " differs from the length " + std::to_string(e.length));
     // Before its bytes are hashed or copied.
@@ -233,8 +236,15 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   if (previousEnd != bytes.size())
     fail(name, "end of file", std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
 
-  // Structure of every level: node headers, node counts, then the references.
   out.dag.depth = depth;
+  if (compactLevels) {
+    std::vector<std::span<const uint8_t>> levels(sections.begin(), sections.begin() + levelCount);
+    std::vector<uint64_t> nodes;
+    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[l].itemCount);
+    out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
+    out.dag = out.decoded->view();
+  } else {
+  // Structure of every level: node headers, node counts, then the references.
   std::vector<NodeStarts> starts(levelCount - 1);
   for (uint32_t l = 0; l + 1 < levelCount; ++l) {
     const std::string where = sectionName(l, depth);
@@ -287,6 +297,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
       }
       at += 1 + children;
     }
+  }
   }
   out.voxelCount = countTree(out.dag).voxels;
   if (out.voxelCount != header.voxelCount)
@@ -368,7 +379,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
 
   FileHeader header{};
   std::memcpy(header.magic, kMagic, sizeof kMagic);
-  header.version = kVersion;
+  header.version = write.symmetryGroup ? kVersionCompact : kVersion;
   header.depth = static_cast<uint32_t>(depth);
   header.sectionCount = static_cast<uint32_t>(levels.size() + 1);
   for (int a = 0; a < 3; ++a) header.origin[a] = transform.origin[a];
@@ -382,6 +393,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
     const bool isLeaf = i + 1 == levels.size();
     offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
     table[i].kind = isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel;
+    if (write.symmetryGroup && !isMeta) table[i].kind = isLeaf ? kCompactLeafLevel : kCompactInteriorLevel;
     table[i].level = isMeta ? 0 : static_cast<uint32_t>(i);
     table[i].offset = offset;
     if (isMeta) {
@@ -398,7 +410,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<
       if (error) throw Error(ErrorKind::Io, levels[i].file + ": cannot read its size: " + error.message());
       table[i].itemCount = levels[i].nodes;
     }
-    if (!isMeta && table[i].length % (isLeaf ? 8 : 4) != 0)
+    if (!isMeta && table[i].length % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
       throw Error(ErrorKind::Internal, path + ": level " + std::to_string(i) + " is not a whole number of words");
     offset += table[i].length;
   }

@@ -27,6 +27,11 @@ struct SvdagContents {
   // XXH3-64 of the header, which holds the table's checksum, which holds
   // every section's: the identity of the whole file's content.
   uint64_t headerChecksum = 0;
+  // A version-2 file holds compact levels (formats/compact.h): `symmetryGroup`
+  // is its group's size, and `dag` views `decoded`, the plain DAG of the same
+  // voxels. 0 and empty for a version-1 file, whose `dag` views the bytes.
+  int symmetryGroup = 0;
+  std::shared_ptr<const Dag> decoded;
 };
 
 // Empty when `text` may be a .svdag's metadata (docs/format.md, section 6):
@@ -85,6 +90,9 @@ struct WriteOptions {
   // Once every byte is written, before the file is renamed into place: its
   // header checksum and size (a build journals them there).
   std::function<void(uint64_t headerChecksum, uint64_t bytes)> beforeRename;
+  // 0: version 1, plain levels; 8 or 48: version 2, compact levels of that
+  // group, given as bytes (writeCompactSvdag in formats/compact.h).
+  int symmetryGroup = 0;
 };
 uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
                           const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,

@@ -13,11 +13,14 @@ static_assert(std::endian::native == std::endian::little, "the .svdag layout is 
 // 0x89 catches 7-bit transfers; \r\n and \x1a\n catch text-mode conversions.
 inline constexpr uint8_t kMagic[8] = {0x89, 'S', 'V', 'D', '\r', '\n', 0x1a, '\n'};
 inline constexpr uint32_t kVersion = 1;
+inline constexpr uint32_t kVersionCompact = 2;  // compact levels (docs/format.md, part II)
 
 enum SectionKind : uint32_t {
   kInteriorLevel = 1,
   kLeafLevel = 2,
   kMetadata = 3,
+  kCompactInteriorLevel = 4,  // version 2
+  kCompactLeafLevel = 5,      // version 2
 };
 
 struct FileHeader {
