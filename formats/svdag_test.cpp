@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "formats/svdag_layout.h"
 #include "pipeline/reduce.h"
+#include "tests/support/svdag_bytes.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {
@@ -22,22 +23,8 @@ std::string scratch(const std::string& name) {
   return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
 }
 
-std::vector<uint8_t> readBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-
-std::string parseError(const std::vector<uint8_t>& bytes) {
-  std::vector<uint64_t> aligned((bytes.size() + 7) / 8);
-  std::memcpy(aligned.data(), bytes.data(), bytes.size());
-  try {
-    parseSvdag({reinterpret_cast<const uint8_t*>(aligned.data()), bytes.size()}, "test.svdag");
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Format);
-    return e.what();
-  }
-  return "";
-}
+using testing::parseError;
+using testing::readBytes;
 
 const WorldTransform kTransform{{500000.125, 5000000.25, 12.5}, 0.001};
 
@@ -162,13 +149,7 @@ TEST(Svdag, EveryFlippedByteIsAClearError) {
   writeSvdag(path, dag.view(), kTransform, R"({"a":1})");
   const std::vector<uint8_t> bytes = readBytes(path);
   std::filesystem::remove(path);
-  for (size_t at = 0; at < bytes.size(); ++at) {
-    std::vector<uint8_t> flipped = bytes;
-    flipped[at] ^= 0x10;
-    const std::string error = parseError(flipped);
-    ASSERT_NE(error, "") << "a flip at byte " << at << " went unnoticed";
-    EXPECT_EQ(error.rfind("test.svdag: ", 0), 0u) << error;
-  }
+  testing::expectEveryFlipRefused(bytes);
 }
 
 TEST(Svdag, ATinyFileOfAFullGridIsValidButNotDecodedBlindly) {

@@ -4,6 +4,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/symmetry_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
@@ -79,3 +80,5 @@ add_test(NAME slurm_array_build
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 set_tests_properties(slurm_array_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 add_subdirectory(fuzz)
+add_test(NAME compact_cli
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)

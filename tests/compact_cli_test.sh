@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The compact encoding through the command line (docs/compact.md):
+#   tests/compact_cli_test.sh SVODAG_BINARY MESH
+set -euo pipefail
+svodag=$1
+mesh=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "compact_cli_test: FAIL: $*" >&2; exit 1; }
+exit_of() { set +e; "$@" >"$work/out" 2>"$work/err"; echo $?; set -e; }
+
+"$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8
+# plain -> compact -> plain gives the plain file back, byte for byte
+for symmetry in 8 48; do
+  "$svodag" convert "$work/plain.svdag" -o "$work/c$symmetry.svdag" --encoding compact --symmetry $symmetry
+  "$svodag" verify "$work/c$symmetry.svdag" | grep -q "minimal under $symmetry cube transforms" || fail "verify $symmetry"
+  "$svodag" info "$work/c$symmetry.svdag" | grep -q "version 2, compact levels reduced under $symmetry" || fail "info $symmetry"
+  "$svodag" convert "$work/c$symmetry.svdag" -o "$work/back$symmetry.svdag" --encoding plain
+  cmp "$work/plain.svdag" "$work/back$symmetry.svdag" || fail "the round trip under $symmetry changed the file"
+  [ "$(stat -c %s "$work/c$symmetry.svdag")" -lt "$(stat -c %s "$work/plain.svdag")" ] || fail "compact $symmetry is not smaller"
+done
+# build --encoding compact writes what convert writes (48 by default)
+"$svodag" build "$mesh" -o "$work/built.svdag" --depth 8 --encoding compact
+cmp "$work/built.svdag" "$work/c48.svdag" || fail "build --encoding compact differs from convert"
+# compact -> compact under the other group
+"$svodag" convert "$work/c48.svdag" -o "$work/c8again.svdag" --encoding compact --symmetry 8
+cmp "$work/c8again.svdag" "$work/c8.svdag" || fail "48 -> 8 differs from plain -> 8"
+
+# usage errors (exit 2)
+[ "$(exit_of "$svodag" convert "$work/plain.svdag" -o "$work/x.svdag")" -eq 2 ] || fail "convert without --encoding"
+grep -q -- "--encoding" "$work/err" || fail "the refusal does not name --encoding"
+[ "$(exit_of "$svodag" convert "$mesh" -o "$work/x.ply" --encoding compact)" -eq 2 ] || fail "--encoding on a mesh"
+[ "$(exit_of "$svodag" convert "$work/plain.svdag" -o "$work/x.svdag" --encoding compact --symmetry 7)" -eq 2 ] || fail "--symmetry 7"
+[ "$(exit_of "$svodag" convert "$work/plain.svdag" -o "$work/c48.svdag" --encoding compact)" -eq 2 ] || fail "replaced without --force"
+
+# a damaged compact file: exit 4, the file named
+python3 - "$work/c48.svdag" "$work/bad.svdag" <<'PY'
+import sys
+data = bytearray(open(sys.argv[1], "rb").read())
+data[len(data) // 2] ^= 0x10
+open(sys.argv[2], "wb").write(data)
+PY
+[ "$(exit_of "$svodag" verify "$work/bad.svdag")" -eq 4 ] || fail "a damaged compact file was not refused with exit 4"
+grep -q "bad.svdag: " "$work/err" || fail "the error does not name the file"
+[ "$(exit_of "$svodag" convert "$work/bad.svdag" -o "$work/y.svdag" --encoding plain)" -eq 4 ] || fail "convert of a damaged file"
+[ ! -e "$work/y.svdag" ] || fail "a damaged input left an output"
+echo "compact_cli_test: ok"
