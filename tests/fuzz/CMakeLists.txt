@@ -35,15 +35,19 @@ endif()
 set(fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
   ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
   ${PROJECT_SOURCE_DIR}/core/dag.cpp
+  ${PROJECT_SOURCE_DIR}/core/symmetry.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
 )
 set(fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/svdag.h
   ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
+  ${PROJECT_SOURCE_DIR}/formats/compact.h
+  ${PROJECT_SOURCE_DIR}/core/symmetry.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
   ${PROJECT_SOURCE_DIR}/core/crash_point.h

@@ -33,6 +33,7 @@
 #include "core/error.h"
 #include "core/svo.h"
 #include "core/voxel_set.h"
+#include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
 #include "pipeline/reduce.h"
@@ -247,6 +248,13 @@ int main(int argc, char** argv) {
     writeSvdag(d8.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
                WorldTransform{{10.0, -20.0, 30.0}, 0.5}, R"({"source":"make_corpus","depth":8})");
     add("valid-depth-8.svdag", readFile(d8.string()), "");
+    // Version 2: compact levels, under each group.
+    const std::filesystem::path c8 = dir / "valid-compact-8.svdag", c48 = dir / "valid-compact-48.svdag";
+    writeCompactSvdag(c8.string(), dag.view(), SymmetryGroup::Reflections, WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata);
+    add("valid-compact-8.svdag", readFile(c8.string()), "");
+    writeCompactSvdag(c48.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(), SymmetryGroup::Full,
+                      WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}");
+    add("valid-compact-48.svdag", readFile(c48.string()), "");
   }
 
   // Truncation, at every stage of the reader.
@@ -285,7 +293,8 @@ int main(int argc, char** argv) {
     putHeader(b, h);
     add("bad-header-checksum.svdag", b, "header: checksum mismatch");
   }
-  add("bad-version-2.svdag", editHeader(valid, [](FileHeader& h) { h.version = 2; }), "unknown version 2");
+  add("bad-version-3.svdag", editHeader(valid, [](FileHeader& h) { h.version = 3; }), "unknown version 3");
+  add("bad-version-2-plain-levels.svdag", editHeader(valid, [](FileHeader& h) { h.version = 2; }), "where kind 4 is expected");
   add("bad-header-flags.svdag", editHeader(valid, [](FileHeader& h) { h.flags = 1; }), "unknown flags 1");
   add("bad-depth-22.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 22; }), "depth 22 outside [3, 21]");
   add("bad-depth-2.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 2; }), "depth 2 outside [3, 21]");
