@@ -31,6 +31,7 @@ struct Tables {
   uint8_t brickBit[kGroupMax][64];
   uint8_t compose[kGroupMax][kGroupMax];
   uint8_t inverse[kGroupMax];
+  uint8_t mask[kGroupMax][256];  // a child mask under t
 
   Tables() {
     for (int t = 0; t < kGroupMax; ++t) {
@@ -47,6 +48,12 @@ struct Tables {
                                  (c[1] >> 1) << 4 | (c[2] >> 1) << 5);
       }
     }
+    for (int t = 0; t < kGroupMax; ++t)
+      for (int m = 0; m < 256; ++m) {
+        mask[t][m] = 0;
+        for (int o = 0; o < 8; ++o)
+          if (m >> o & 1) mask[t][m] |= uint8_t(1u << octant[t][o]);
+      }
     // The group acts faithfully on the cube's 8 corners, so the octant
     // tables identify a transform.
     for (int a = 0; a < kGroupMax; ++a)
@@ -123,14 +130,16 @@ struct ClassOf {
   uint64_t stabilizer = 0;
 };
 
+// `candidates`: the transforms that may give the least image.
 template <class Key, class Image>
-ClassOf<Key> classOf(int groupSize, Image image) {
+ClassOf<Key> classOf(uint64_t candidates, Image image) {
   const Tables& tab = tables();
   ClassOf<Key> out;
   uint64_t least = 0;  // transforms giving the representative
-  for (int g = 0; g < groupSize; ++g) {
+  for (uint64_t c = candidates; c; c &= c - 1) {
+    const int g = std::countr_zero(c);
     const Key k = image(g);
-    if (g == 0 || k < out.representative) {
+    if (least == 0 || k < out.representative) {
       out.representative = k;
       least = uint64_t{1} << g;
     } else if (k == out.representative) {
@@ -145,6 +154,24 @@ ClassOf<Key> classOf(int groupSize, Image image) {
     out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
   }
   out.transform = uint8_t(transform);
+  return out;
+}
+
+uint64_t allOf(int groupSize) {
+  return groupSize == 64 ? ~uint64_t{0} : (uint64_t{1} << groupSize) - 1;
+}
+
+// The transforms under which `mask` becomes the least mask: the only ones
+// that can give a node's least image (the mask is compared first).
+uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
+  const Tables& tab = tables();
+  uint8_t least = 0xff;
+  uint64_t out = 0;
+  for (int g = 0; g < groupSize; ++g) {
+    const uint8_t m = tab.mask[g][mask];
+    if (m < least) least = m, out = 0;
+    if (m == least) out |= uint64_t{1} << g;
+  }
   return out;
 }
 
@@ -192,7 +219,9 @@ std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
       const NodeKey own = keyOf(level.masks[i], kids);
       uint64_t stab = 0;
       for (int s = 0; s < G; ++s)
-        if (transformedKey(s, level.masks[i], kids, stabs[l + 1]) == own) stab |= uint64_t{1} << s;
+        if (tables().mask[s][level.masks[i]] == level.masks[i] &&
+            transformedKey(s, level.masks[i], kids, stabs[l + 1]) == own)
+          stab |= uint64_t{1} << s;
       stabs[l].push_back(stab);
     }
   }
@@ -273,7 +302,7 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
     std::vector<uint8_t> transforms(dag.leaves.size());
     for (size_t i = 0; i < dag.leaves.size(); ++i) {
       const uint64_t m = dag.leaves[i];
-      auto c = classOf<uint64_t>(G, [&](int g) { return transformBrick(g, m); });
+      auto c = classOf<uint64_t>(allOf(G), [&](int g) { return transformBrick(g, m); });
       reps[i] = c.representative;
       transforms[i] = c.transform;
     }
@@ -292,8 +321,8 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
       const uint8_t mask = uint8_t(childMaskOf(words[at]));
       const int n = std::popcount(mask);
       for (int c = 0; c < n; ++c) kids[c] = below[words[at + 1 + c]];
-      auto cls =
-          classOf<NodeKey>(G, [&](int g) { return transformedKey(g, mask, kids, stabBelow); });
+      auto cls = classOf<NodeKey>(leastMaskTransforms(G, mask),
+                                  [&](int g) { return transformedKey(g, mask, kids, stabBelow); });
       reps.push_back(cls.representative);
       transforms.push_back(cls.transform);
       stabs.push_back(cls.stabilizer);
@@ -339,7 +368,8 @@ Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
     next.erase(std::unique(next.begin(), next.end()), next.end());
     total += next.size();
     if (total > maxNodes)
-      throw Error(ErrorKind::Usage, what + ": its plain DAG would hold more than " + std::to_string(maxNodes) +
+      throw Error(ErrorKind::Usage, what + ": its plain DAG would hold more than " +
+                                        std::to_string(maxNodes) +
                                         " nodes, more than this machine's memory allows");
   }
 
@@ -431,7 +461,8 @@ std::string findSymmetricMinimalityFault(const SymDag& dag) {
       }
       const NodeKey own = keyOf(level.masks[i], kids);
       for (int g = 1; g < G; ++g)
-        if (transformedKey(g, level.masks[i], kids, stabs[l + 1]) < own)
+        if (tables().mask[g][level.masks[i]] <= level.masks[i] &&
+            transformedKey(g, level.masks[i], kids, stabs[l + 1]) < own)
           return node + " is not the least of its class (transform " + std::to_string(g) +
                  " gives a smaller node)";
       if (i > 0 && !(previous < own))

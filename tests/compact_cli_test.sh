@@ -26,6 +26,20 @@ cmp "$work/built.svdag" "$work/c48.svdag" || fail "build --encoding compact diff
 "$svodag" convert "$work/c48.svdag" -o "$work/c8again.svdag" --encoding compact --symmetry 8
 cmp "$work/c8again.svdag" "$work/c8.svdag" || fail "48 -> 8 differs from plain -> 8"
 
+# stats: the two compact rows, the same for the plain file and the compact one
+"$svodag" stats "$work/plain.svdag" --json >"$work/plain.json"
+"$svodag" stats "$work/c8.svdag" --json >"$work/c8.json"
+python3 - "$work/plain.json" "$work/c8.json" "$(stat -c %s "$work/c48.svdag")" <<'PY' || fail "stats rows"
+import json, sys
+plain, compact = (json.load(open(p))["sizes"] for p in sys.argv[1:3])
+assert 0 < plain["compact_full"]["bytes"] <= plain["compact_reflections"]["bytes"] < plain["mask_pointer_dag"]["bytes"], plain
+# the standalone buffer is the file's levels plus its own table: within a kilobyte of the file
+assert abs(plain["compact_full"]["bytes"] - int(sys.argv[3])) < 1024, (plain["compact_full"], sys.argv[3])
+for key in plain:
+    if key != "svdag_file":
+        assert plain[key] == compact[key], key
+PY
+
 # usage errors (exit 2)
 [ "$(exit_of "$svodag" convert "$work/plain.svdag" -o "$work/x.svdag")" -eq 2 ] || fail "convert without --encoding"
 grep -q -- "--encoding" "$work/err" || fail "the refusal does not name --encoding"

@@ -1,7 +1,8 @@
 // Converts a .svdag to the compact encoding under each group, checks the way
-// back, and prints one JSON line of sizes and times (bench/compact/run.sh).
+// back, and prints one JSON line of sizes and CPU times (bench/compact/run.sh).
 //   compact_bench FILE.svdag
-#include <chrono>
+#include <time.h>
+
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
@@ -12,8 +13,12 @@
 
 namespace {
 
-double secondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+// CPU seconds of this process: the conversion is one thread, and the
+// machines it is measured on are shared.
+double cpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
 }
 
 }  // namespace
@@ -35,19 +40,19 @@ int main(int argc, char** argv) {
     for (uint64_t n : dagNodesPerLevel(dag)) plainNodes += n;
     out["dag_nodes"] = plainNodes;
     for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
-      auto start = std::chrono::steady_clock::now();
+      double start = cpuSeconds();
       const SymDag sym = symmetricDagOf(dag, group);
-      const double reduce = secondsSince(start);
-      start = std::chrono::steady_clock::now();
+      const double reduce = cpuSeconds() - start;
+      start = cpuSeconds();
       const CompactLevels levels = encodeCompact(sym);
-      const double encode = secondsSince(start);
+      const double encode = cpuSeconds() - start;
       std::vector<std::span<const uint8_t>> spans(levels.levels.begin(), levels.levels.end());
-      start = std::chrono::steady_clock::now();
+      start = cpuSeconds();
       const SymDag parsed = parseCompact(dag.depth, spans, levels.nodes, argv[1]);
-      const double validate = secondsSince(start);
-      start = std::chrono::steady_clock::now();
+      const double validate = cpuSeconds() - start;
+      start = cpuSeconds();
       const Dag back = plainDagOf(parsed);
-      const double expand = secondsSince(start);
+      const double expand = cpuSeconds() - start;
       bool same = back.leaves.size() == dag.leaves.size() &&
                   std::equal(back.leaves.begin(), back.leaves.end(), dag.leaves.begin());
       for (size_t l = 0; same && l < dag.interior.size(); ++l)

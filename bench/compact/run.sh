@@ -31,28 +31,26 @@ for mesh in "${meshes[@]}"; do
        NF >= 4 && $1 == 3 { print "f", $2 + 1, $3 + 1, $4 + 1 }' "$mesh" >"$work/$name.obj"
   for depth in "${depths[@]}"; do
     out="$work/$name-$depth.svdag"
-    start=$(date +%s%N)
-    /usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$mesh" -o "$out" --depth "$depth" 2>"$work/build.log"
-    build_s=$(( ($(date +%s%N) - start) / 1000000 ))
-    build_rss=$(cat "$work/rss")
+    /usr/bin/time -f "%M %U %S" -o "$work/rss" "$svodag" build "$mesh" -o "$out" --depth "$depth" 2>"$work/build.log"
+    read -r build_rss user sys <"$work/rss"
+    build_ms=$(python3 -c "print(round(1000 * ($user + $sys)))")
     /usr/bin/time -f "%M" -o "$work/rss" "$bench" "$out" >"$work/compact.json"
     bench_rss=$(cat "$work/rss")
     rm -f "$out"
-    sv_svdag=0 sv_ssvdag=0 sv_voxels=0 sv_s=0 sv_rss=0
+    sv_svdag=0 sv_ssvdag=0 sv_voxels=0 sv_ms=0 sv_rss=0
     if [ -n "$symvox" ]; then
       steps=$(( depth >= 13 ? 3 : 2 ))
-      start=$(date +%s%N)
-      (cd "$work" && /usr/bin/time -f "%M" -o "$work/rss" "$symvox" "$name.obj" "$depth" "$steps" \
+      (cd "$work" && /usr/bin/time -f "%M %U %S" -o "$work/rss" "$symvox" "$name.obj" "$depth" "$steps" \
         "$name-$depth-symvox.svdag" "$name-$depth.ssvdag" >"$work/symvox.log" 2>&1)
-      sv_s=$(( ($(date +%s%N) - start) / 1000000 ))
-      sv_rss=$(cat "$work/rss")
+      read -r sv_rss user sys <"$work/rss"
+      sv_ms=$(python3 -c "print(round(1000 * ($user + $sys)))")
       sv_svdag=$(stat -c %s "$work/$name-$depth-symvox.svdag")
       sv_ssvdag=$(stat -c %s "$work/$name-$depth.ssvdag")
       sv_voxels=$(sed -n 's/^Voxels:.*(\([0-9]*\))$/\1/p' "$work/symvox.log")
       rm -f "$work/$name-$depth-symvox.svdag" "$work/$name-$depth.ssvdag"
     fi
-    python3 - "$name" "$depth" "$work/compact.json" "$build_s" "$build_rss" "$bench_rss" \
-      "$sv_svdag" "$sv_ssvdag" "$sv_voxels" "$sv_s" "$sv_rss" >>"$results" <<'PY'
+    python3 - "$name" "$depth" "$work/compact.json" "$build_ms" "$build_rss" "$bench_rss" \
+      "$sv_svdag" "$sv_ssvdag" "$sv_voxels" "$sv_ms" "$sv_rss" >>"$results" <<'PY'
 import json, sys
 name, depth, path = sys.argv[1:4]
 r = json.load(open(path))
@@ -83,7 +81,10 @@ for r in rows:
         ratio = f"{b / ss:.3f}" if b and ss else "-"
         print(f"| {r['mesh']} | {grid} | {vox} | {label} | {mb(b)} | {bpv(b, vv)} | {ratio} |")
 print()
-print("| mesh | grid | DAG nodes | nodes, 8 reflections | nodes, 48 | svodag build s / peak MB | plain -> compact s (8 / 48) | compact -> plain s (8 / 48) | validate s (8 / 48) | bench peak MB | SymVox s / peak MB |")
+print()
+print("CPU seconds (user + system; the conversions are one thread), peak RSS in MB.")
+print()
+print("| mesh | grid | DAG nodes | nodes, 8 reflections | nodes, 48 | svodag build CPU s / peak MB | plain -> compact CPU s (8 / 48) | compact -> plain CPU s (8 / 48) | validate CPU s (8 / 48) | bench peak MB | SymVox CPU s / peak MB |")
 print("|---|---|---:|---:|---:|---|---|---|---|---:|---|")
 for r in rows:
     c8, c48 = r["compact_reflections"], r["compact_full"]
