@@ -7,6 +7,7 @@
 #include <numeric>
 #include <random>
 
+#include "core/error.h"
 #include "pipeline/reduce.h"
 #include "tests/support/voxel_sets.h"
 
@@ -222,6 +223,37 @@ TEST(Symmetry, NonCanonicalNodeIsFound) {
   EXPECT_NE(findSymmetricMinimalityFault(bad).find("is not the least of its class"),
             std::string::npos)
       << findSymmetricMinimalityFault(bad);
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+TEST(Symmetry, ExpansionPastTheLimitIsRefused) {
+  // Mirror images of one blob in all 8 octants: one node a level in the
+  // reduction, several plain nodes each.
+  const VoxelSet blob = testing::randomSurfaceVoxels(5, 8);
+  std::vector<uint64_t> keys;
+  for (uint64_t key : voxelKeys(blob))
+    for (int t = 0; t < 8; ++t) {
+      const VoxelCoord c = mortonDecode(key);
+      keys.push_back(
+          mortonEncode({t & 1 ? 63 - c.x : c.x, t & 2 ? 63 - c.y : c.y, t & 4 ? 63 - c.z : c.z}));
+    }
+  const Dag dag = reduceToDag(buildSvo(voxelSetFromKeys(6, keys)));
+  const SymDag sym = symmetricDagOf(dag.view(), SymmetryGroup::Reflections);
+  uint64_t plainNodes = 0;
+  for (uint64_t n : dagNodesPerLevel(dag.view())) plainNodes += n;
+  EXPECT_EQ(plainDagOf(sym, plainNodes, "x.svdag"), dag) << "exactly at the limit";
+  try {
+    plainDagOf(sym, plainNodes - 1, "x.svdag");
+    ADD_FAILURE() << "expanded past the limit";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+    EXPECT_NE(std::string(e.what()).find("x.svdag: its plain DAG would hold more than"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace svodag
