@@ -218,6 +218,8 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
     fail(name, count - 1, count,
          std::to_string(leafBytes.size() / 8) + " leaves, the table says " +
              std::to_string(nodes.back()));
+  // References are held as u32 node indices, as in version 1.
+  if (leafBytes.size() / 8 > UINT32_MAX) fail(name, count - 1, count, "more than 2^32-1 leaves");
   std::vector<uint64_t> storedLeaves(leafBytes.size() / 8);
   for (size_t i = 0; i < storedLeaves.size(); ++i)
     storedLeaves[i] = getLittle(&leafBytes[8 * i], 8);
@@ -235,6 +237,7 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
       if (end - at < 2) fail(name, l, count, node + " is cut short");
       const uint32_t header = uint32_t(getLittle(base + at, 2));
       if (header == 0) fail(name, l, count, node + " is empty");
+      if (parsed[l].size() == UINT32_MAX) fail(name, l, count, "more than 2^32-1 nodes");
       ParsedNode p;
       uint64_t bit = 8 * at + 16;  // the bit after the header
       int slot = 0;
