@@ -6,8 +6,10 @@
 #   SYMVOX=/path/to/svbuilder bench/compact/run.sh [BUILD_DIR] [DEPTHS...]
 # (default: build 12 14). SymVox is built outside the repo (docs/compact.md);
 # without SYMVOX its columns are left empty. Meshes: ../shared/data/*.off.
+# RESULTS_COPY=FILE keeps the raw rows (report.py makes the tables from them).
 set -euo pipefail
-top=$(cd "$(dirname "$0")/../.." && pwd)
+here=$(cd "$(dirname "$0")" && pwd)
+top=$(cd "$here/../.." && pwd)
 build=${1:-$top/build}
 depths=("${@:2}")
 [ ${#depths[@]} -gt 0 ] || depths=(12 14)
@@ -62,36 +64,5 @@ PY
   done
 done
 
-python3 - "$results" <<'PY'
-import json, sys
-rows = [json.loads(l) for l in open(sys.argv[1])]
-def bpv(b, v): return f"{8 * b / v:.3f}" if b and v else "-"
-def mb(b): return f"{b:,}" if b else "-"
-print("| mesh | grid | voxels (svodag / SymVox) | encoding | bytes | bits/voxel | / SymVox SSVDAG |")
-print("|---|---|---|---|---:|---:|---:|")
-for r in rows:
-    v, ss = r["voxels"], r["symvox_ssvdag"]
-    grid = f"{2 ** r['depth']}³"
-    vox = f"{v:,} / {r['symvox_voxels']:,}" if r["symvox_voxels"] else f"{v:,}"
-    for label, b, vv in [("svodag .svdag (plain)", r["svdag_bytes"], v),
-                         ("SymVox SVDAG", r["symvox_svdag"], r["symvox_voxels"]),
-                         ("SymVox SSVDAG", ss, r["symvox_voxels"]),
-                         ("compact, 8 reflections", r["compact_reflections"]["bytes"], v),
-                         ("compact, 48 transforms", r["compact_full"]["bytes"], v)]:
-        ratio = f"{b / ss:.3f}" if b and ss else "-"
-        print(f"| {r['mesh']} | {grid} | {vox} | {label} | {mb(b)} | {bpv(b, vv)} | {ratio} |")
-print()
-print()
-print("CPU seconds (user + system; the conversions are one thread), peak RSS in MB.")
-print()
-print("| mesh | grid | DAG nodes | nodes, 8 reflections | nodes, 48 | svodag build CPU s / peak MB | plain -> compact CPU s (8 / 48) | compact -> plain CPU s (8 / 48) | validate CPU s (8 / 48) | bench peak MB | SymVox CPU s / peak MB |")
-print("|---|---|---:|---:|---:|---|---|---|---|---:|---|")
-for r in rows:
-    c8, c48 = r["compact_reflections"], r["compact_full"]
-    conv = lambda k: f"{c8[k]:.2f} / {c48[k]:.2f}"
-    to = f"{c8['reduce_seconds'] + c8['encode_seconds']:.2f} / {c48['reduce_seconds'] + c48['encode_seconds']:.2f}"
-    sv = f"{r['symvox_ms'] / 1000:.1f} / {r['symvox_rss_kb'] // 1024}" if r["symvox_ms"] else "-"
-    print(f"| {r['mesh']} | {2 ** r['depth']}³ | {r['dag_nodes']:,} | {c8['nodes']:,} | {c48['nodes']:,} | "
-          f"{r['build_ms'] / 1000:.1f} / {r['build_rss_kb'] // 1024} | {to} | {conv('expand_seconds')} | {conv('validate_seconds')} | "
-          f"{r['bench_rss_kb'] // 1024} | {sv} |")
-PY
+python3 "$here/report.py" "$results"
+[ -z "${RESULTS_COPY:-}" ] || cp "$results" "$RESULTS_COPY"  # the raw rows, to keep
