@@ -282,6 +282,8 @@ uint64_t transformBrick(int t, uint64_t mask) {
   return out;
 }
 
+int transformBrickBit(int t, int bit) { return tables().brickBit[t][bit]; }
+
 int composeTransforms(int a, int b) { return tables().compose[a][b]; }
 
 int inverseTransform(int t) { return tables().inverse[t]; }

@@ -36,8 +36,10 @@ int transformBits(SymmetryGroup group);
 
 // The octant (x | y<<1 | z<<2) that octant `octant` moves to under t.
 int transformOctant(int t, int octant);
-// The 4x4x4 brick (Morton bit order, docs/format.md section 2) under t.
+// The 4x4x4 brick (Morton bit order, docs/format.md section 2) under t, and
+// the bit that bit `bit` of a brick moves to.
 uint64_t transformBrick(int t, uint64_t mask);
+int transformBrickBit(int t, int bit);
 // compose(a, b) applies b first, then a.
 int composeTransforms(int a, int b);
 int inverseTransform(int t);

@@ -73,7 +73,13 @@ class BitWriter {
   uint64_t used_ = 0;
 };
 
-uint64_t getBits(const uint8_t* base, uint64_t bit, int bits) {
+// `bits` bits from bit `bit` of `base`, whose first `size` bytes may be read.
+uint64_t getBits(const uint8_t* base, uint64_t size, uint64_t bit, int bits) {
+  if (bits <= 56 && bit / 8 + 8 <= size) {  // one unaligned load holds them
+    uint64_t word;
+    std::memcpy(&word, base + bit / 8, 8);
+    return word >> (bit % 8) & ((uint64_t{1} << bits) - 1);
+  }
   uint64_t value = 0;
   for (int i = 0; i < bits; ++i, ++bit) value |= uint64_t(base[bit / 8] >> (bit % 8) & 1) << i;
   return value;
@@ -246,7 +252,7 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
         if (code == 0) continue;
         const int width = widths[l][code - 1];
         if (8 * end - bit < uint64_t(width)) fail(name, l, count, node + " is cut short");
-        const uint64_t value = getBits(base, bit, width);
+        const uint64_t value = getBits(base, end, bit, width);
         bit += uint64_t(width);
         const uint64_t transform = value & ((uint64_t{1} << tbits) - 1), reference = value >> tbits;
         if (transform >= uint64_t(group))
@@ -339,6 +345,34 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
                "shortest codes)");
   }
   return dag;
+}
+
+bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int depth, uint32_t x,
+                    uint32_t y, uint32_t z) {
+  const int count = depth - 1;
+  const int tbits = transformBits(SymmetryGroup(levels[0][3]));
+  int world = levels[0][4];  // the voxels are world(stored node)
+  uint64_t at = 0;           // the node's byte offset in its level, or the leaf's index
+  for (int l = 0; l + 1 < count; ++l) {
+    const uint8_t* base = levels[l].data() + compact::kLevelPrefixBytes;
+    const int b = depth - 1 - l;
+    const int octant = int(x >> b & 1) | int(y >> b & 1) << 1 | int(z >> b & 1) << 2;
+    const int stored = transformOctant(inverseTransform(world), octant);
+    const uint32_t header = uint32_t(getLittle(base + at, 2));
+    const int code = int(header >> (2 * stored) & 3);
+    if (code == 0) return false;
+    uint64_t bit = 8 * at + 16;
+    for (int o = 0; o < stored; ++o)
+      if (const int c = int(header >> (2 * o) & 3)) bit += levels[l][c - 1];
+    const uint64_t value =
+        getBits(base, levels[l].size() - compact::kLevelPrefixBytes, bit, levels[l][code - 1]);
+    world = composeTransforms(world, int(value & ((uint64_t{1} << tbits) - 1)));
+    at = value >> tbits;
+  }
+  const uint64_t mask = getLittle(levels.back().data() + 8 * at, 8);
+  const int bit = int(x & 1) | int(y & 1) << 1 | int(z & 1) << 2 | int(x >> 1 & 1) << 3 |
+                  int(y >> 1 & 1) << 4 | int(z >> 1 & 1) << 5;
+  return mask >> transformBrickBit(inverseTransform(world), bit) & 1;
 }
 
 std::shared_ptr<const Dag> decodeCompactLevels(int depth,

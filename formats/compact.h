@@ -42,6 +42,12 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
 std::vector<uint8_t> compactBuffer(const CompactLevels& levels);
 SymDag parseCompactBuffer(std::span<const uint8_t> bytes, const std::string& name);
 
+// Whether voxel (x, y, z) is set, read from the levels in place, without
+// decoding them: the walk a tracer makes, composing the transforms along the
+// path (docs/format.md, section 15). Assumes levels parseCompact accepted.
+bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int depth, uint32_t x,
+                    uint32_t y, uint32_t z);
+
 // The levels of a version-2 file (parseSvdag): parsed, validated and
 // expanded to the plain DAG; `group` is set to the file's group size.
 // Error (Usage) when the plain DAG would take more than half of the memory.

@@ -169,6 +169,26 @@ TEST(Compact, HostileBuffersAreRefusedWithTheirPlace) {
   }
 }
 
+TEST(Compact, AVoxelIsFoundInPlaceWithoutDecoding) {
+  for (SymmetryGroup g : kGroups)
+    for (uint64_t seed = 1; seed <= 2; ++seed) {
+      const VoxelSet set = testing::randomSurfaceVoxels(5, seed);
+      const SymDag sym = symmetricDagOf(reduceToDag(buildSvo(set)).view(), g);
+      const CompactLevels c = encodeCompact(sym);
+      std::vector<bool> expected(uint64_t{1} << 15, false);
+      for (uint64_t key : voxelKeys(set)) expected[key] = true;
+      uint64_t found = 0;
+      for (uint64_t key = 0; key < expected.size(); ++key) {
+        const VoxelCoord v = mortonDecode(key);
+        const bool occupied = compactVoxelAt(spansOf(c), 5, v.x, v.y, v.z);
+        found += occupied;
+        ASSERT_EQ(occupied, expected[key])
+            << "voxel " << v.x << " " << v.y << " " << v.z << " group " << groupSize(g);
+      }
+      EXPECT_EQ(found, set.voxelCount());
+    }
+}
+
 TEST(Compact, ReferencesUseTheShortestWidth) {
   // The first node of each level is its most referenced: its references from
   // the level above are the shortest code.

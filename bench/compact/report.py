@@ -32,3 +32,13 @@ for r in rows:
     print(f"| {r['mesh']} | {2 ** r['depth']}³ | {r['dag_nodes']:,} | {c8['nodes']:,} | {c48['nodes']:,} | "
           f"{r['build_ms'] / 1000:.1f} / {r['build_rss_kb'] // 1024} | {to} | {conv('expand_seconds')} | {conv('validate_seconds')} | "
           f"{r['bench_rss_kb'] // 1024} | {sv} |")
+print()
+print("Voxel lookups in place (1 M set voxels drawn at random, a walk from the root, one thread), millions per CPU second.")
+print()
+print("| mesh | grid | plain DAG | compact, 8 reflections | compact, 48 transforms | 48 / plain |")
+print("|---|---|---:|---:|---:|---:|")
+for r in rows:
+    if "plain_lookups_per_second" not in r:
+        continue
+    p, c8, c48 = (r[k] / 1e6 for k in ["plain_lookups_per_second", "compact_reflections_lookups_per_second", "compact_full_lookups_per_second"])
+    print(f"| {r['mesh']} | {2 ** r['depth']}³ | {p:.2f} | {c8:.2f} | {c48:.2f} | {c48 / p:.2f} |")
