@@ -6,7 +6,7 @@
 #   SYMVOX=/path/to/svbuilder bench/compact/run.sh [BUILD_DIR] [DEPTHS...]
 # (default: build 12 14). SymVox is built outside the repo (docs/compact.md);
 # without SYMVOX its columns are left empty. Meshes: ../shared/data/*.off.
-# RESULTS_COPY=FILE keeps the raw rows (report.py makes the tables from them).
+# MESHES="A.off B.off" replaces the two meshes; RESULTS_COPY=FILE keeps the raw rows (report.py makes the tables from them).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 top=$(cd "$here/../.." && pwd)
@@ -21,7 +21,7 @@ done
 symvox=${SYMVOX:-}
 [ -z "$symvox" ] || [ -x "$symvox" ] || { echo "run.sh: SYMVOX=$symvox is not an executable" >&2; exit 1; }
 data=${DATA:-$top/../shared/data}
-meshes=("$data/bunny00.off" "$data/armadillo.off")
+read -r -a meshes <<<"${MESHES:-$data/bunny00.off $data/armadillo.off}"
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
