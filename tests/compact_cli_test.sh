@@ -40,6 +40,11 @@ for key in plain:
         assert plain[key] == compact[key], key
 PY
 
+# render works on either encoding, and sees the same voxels
+"$svodag" render "$work/plain.svdag" -o "$work/plain.png" --width 64 --height 64 2>/dev/null
+"$svodag" render "$work/c48.svdag" -o "$work/c48.png" --width 64 --height 64 2>/dev/null
+cmp "$work/plain.png" "$work/c48.png" || fail "the compact file renders differently"
+
 # usage errors (exit 2)
 [ "$(exit_of "$svodag" convert "$work/plain.svdag" -o "$work/x.svdag")" -eq 2 ] || fail "convert without --encoding"
 grep -q -- "--encoding" "$work/err" || fail "the refusal does not name --encoding"
