@@ -8,7 +8,7 @@
 #include <random>
 
 #include "core/error.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {

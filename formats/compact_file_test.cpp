@@ -12,7 +12,7 @@
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/svdag_bytes.h"
 #include "tests/support/voxel_sets.h"
 

@@ -8,7 +8,7 @@
 #include "core/error.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "tests/support/voxel_sets.h"
 
 namespace svodag {

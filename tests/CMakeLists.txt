@@ -1,7 +1,10 @@
 # One test binary: the unit tests live beside the code they test.
 add_executable(svodag_tests
+  ${PROJECT_SOURCE_DIR}/core/dag_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/cpu_features_test.cpp
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/symmetry_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
@@ -18,23 +21,36 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
-  ${PROJECT_SOURCE_DIR}/pipeline/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
+  ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/workdir_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/child_output_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/jobs_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/paths_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/server_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
+# lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).
+set_source_files_properties(${PROJECT_SOURCE_DIR}/render/lanes_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
+add_test(NAME layering
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME cli_attack
@@ -65,6 +81,8 @@ add_test(NAME serve_attack
           $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME cancel_resumes
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/limits_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME disk_full_resume

@@ -36,7 +36,7 @@
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 
 namespace {
 
