@@ -30,18 +30,23 @@ int runInfo(const std::string& path) {
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
   if (c.symmetryGroup)
-    std::printf("format      .svdag version 2, compact levels reduced under %d cube transforms\n", c.symmetryGroup);
+    std::printf("format      .svdag version 2, compact levels reduced under %d cube transforms\n",
+                c.symmetryGroup);
   else
     std::printf("format      .svdag version 1\n");
-  std::printf("depth       %d (%llu^3 voxels)\n", c.dag.depth, static_cast<unsigned long long>(uint64_t{1} << c.dag.depth));
-  std::printf("origin      %.17g %.17g %.17g\n", c.transform.origin[0], c.transform.origin[1], c.transform.origin[2]);
+  std::printf("depth       %d (%llu^3 voxels)\n", c.dag.depth,
+              static_cast<unsigned long long>(uint64_t{1} << c.dag.depth));
+  std::printf("origin      %.17g %.17g %.17g\n", c.transform.origin[0], c.transform.origin[1],
+              c.transform.origin[2]);
   std::printf("voxel size  %.17g\n", c.transform.voxelSize);
   std::printf("voxels      %llu\n", static_cast<unsigned long long>(c.voxelCount));
   const auto nodes = dagNodesPerLevel(c.dag);
   uint64_t total = 0;
   for (size_t l = 0; l < nodes.size(); ++l) {
-    std::printf("level %2zu    %12llu nodes  checksum %016llx%s\n", l, static_cast<unsigned long long>(nodes[l]),
-                static_cast<unsigned long long>(c.levelChecksums[l]), l + 1 == nodes.size() ? "  (4^3 leaf bricks)" : "");
+    std::printf("level %2zu    %12llu nodes  checksum %016llx%s\n", l,
+                static_cast<unsigned long long>(nodes[l]),
+                static_cast<unsigned long long>(c.levelChecksums[l]),
+                l + 1 == nodes.size() ? "  (4^3 leaf bricks)" : "");
     total += nodes[l];
   }
   std::printf("nodes       %llu\n", static_cast<unsigned long long>(total));
@@ -52,37 +57,53 @@ int runInfo(const std::string& path) {
 int runVerify(const std::string& path) {
   const SvdagFile file = SvdagFile::open(path);  // structure, checksums, references
   const std::string fault = findMinimalityFault(file.contents().dag);
-  if (!fault.empty()) throw Error(ErrorKind::Format, path + ": not a minimal canonical DAG: " + fault);
+  if (!fault.empty())
+    throw Error(ErrorKind::Format, path + ": not a minimal canonical DAG: " + fault);
   // A compact file's reader has checked its minimality under its group.
-  const std::string under = file.contents().symmetryGroup ? ", minimal under " + std::to_string(file.contents().symmetryGroup) + " cube transforms" : "";
-  std::printf("%s: valid (%llu voxels, minimal DAG%s)\n", path.c_str(), static_cast<unsigned long long>(file.contents().voxelCount), under.c_str());
+  const std::string under =
+      file.contents().symmetryGroup
+          ? ", minimal under " + std::to_string(file.contents().symmetryGroup) + " cube transforms"
+          : "";
+  std::printf("%s: valid (%llu voxels, minimal DAG%s)\n", path.c_str(),
+              static_cast<unsigned long long>(file.contents().voxelCount), under.c_str());
   return 0;
 }
 
 // The file's DAG again, plain or compact, with the same transform and metadata.
-void writeEncoded(const std::string& in, const std::string& out, const std::string& encoding, int symmetry) {
+void writeEncoded(const std::string& in, const std::string& out, const std::string& encoding,
+                  int symmetry) {
   const SvdagFile file = SvdagFile::open(in);
   const SvdagContents& c = file.contents();
   if (encoding == "plain")
     writeSvdag(out, c.dag, c.transform, c.metadataJson);
   else
-    writeCompactSvdag(out, c.dag, symmetry == 8 ? SymmetryGroup::Reflections : SymmetryGroup::Full, c.transform, c.metadataJson);
+    writeCompactSvdag(out, c.dag, symmetry == 8 ? SymmetryGroup::Reflections : SymmetryGroup::Full,
+                      c.transform, c.metadataJson);
 }
 
 void printReport(const BuildOptions& build, const BuildReport& r) {
-  for (const std::string& warning : r.inputWarnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
-  for (const std::string& skipped : r.skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
+  for (const std::string& warning : r.inputWarnings)
+    std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
+  for (const std::string& skipped : r.skippedInputs)
+    std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
   if (r.skippedTriangles > 0)
-    std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(), static_cast<unsigned long long>(r.skippedTriangles));
-  std::fprintf(stderr,
-               "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided exactly), "
-               "%llu tiles of depth %d (%llu reused), %llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s, peak RSS %llu MB of %llu MB budget\n",
-               build.output.c_str(), static_cast<unsigned long long>(r.triangles), static_cast<unsigned long long>(r.voxels), r.depth,
-               build.mode.c_str(), build.fill.c_str(), static_cast<unsigned long long>(r.exactTests),
-               static_cast<unsigned long long>(r.candidatePairs), static_cast<unsigned long long>(r.tiles), r.tileDepth,
-               static_cast<unsigned long long>(r.tilesReused), static_cast<unsigned long long>(r.svoNodes),
-               static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds,
-               static_cast<unsigned long long>(r.peakResidentBytes >> 20), static_cast<unsigned long long>(r.memoryBudget >> 20));
+    std::fprintf(stderr, "%s: skipped %llu bad triangles (--skip-bad)\n", build.output.c_str(),
+                 static_cast<unsigned long long>(r.skippedTriangles));
+  std::fprintf(
+      stderr,
+      "%s: %llu triangles -> %llu voxels at depth %d (%s, %s; %llu of %llu candidate pairs decided "
+      "exactly), "
+      "%llu tiles of depth %d (%llu reused), %llu SVO nodes -> %llu DAG nodes, %llu bytes, %.2f s, "
+      "peak RSS %llu MB of %llu MB budget\n",
+      build.output.c_str(), static_cast<unsigned long long>(r.triangles),
+      static_cast<unsigned long long>(r.voxels), r.depth, build.mode.c_str(), build.fill.c_str(),
+      static_cast<unsigned long long>(r.exactTests),
+      static_cast<unsigned long long>(r.candidatePairs), static_cast<unsigned long long>(r.tiles),
+      r.tileDepth, static_cast<unsigned long long>(r.tilesReused),
+      static_cast<unsigned long long>(r.svoNodes), static_cast<unsigned long long>(r.dagNodes),
+      static_cast<unsigned long long>(r.fileBytes), r.seconds,
+      static_cast<unsigned long long>(r.peakResidentBytes >> 20),
+      static_cast<unsigned long long>(r.memoryBudget >> 20));
 }
 
 // Exit codes (docs/cli.md): 0 done; 6 done, but some inputs were left out.
@@ -100,9 +121,13 @@ int runBuild(const BuildOptions& build, const EncodingChoice& encoding) {
   refuseDirectory(build.output);
   if (!build.force && std::filesystem::exists(build.output)) {
     if (const std::optional<BuildReport> r = finishWrittenBuild(build)) {
-      for (const std::string& skipped : r->skippedInputs) std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
-      std::fprintf(stderr, "%s: written already by this build (%llu voxels at depth %d, %llu bytes); its work directory is cleaned up\n",
-                   build.output.c_str(), static_cast<unsigned long long>(r->voxels), r->depth, static_cast<unsigned long long>(r->fileBytes));
+      for (const std::string& skipped : r->skippedInputs)
+        std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());
+      std::fprintf(stderr,
+                   "%s: written already by this build (%llu voxels at depth %d, %llu bytes); its "
+                   "work directory is cleaned up\n",
+                   build.output.c_str(), static_cast<unsigned long long>(r->voxels), r->depth,
+                   static_cast<unsigned long long>(r->fileBytes));
       return r->skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
     }
     refuseToReplace(build.output, false);
@@ -126,19 +151,25 @@ int runBuildEach(const BuildOptions& batch, const EncodingChoice& encoding) {
   for (const std::string& input : batch.inputs) {
     BuildOptions one = batch;
     one.inputs = {input};
-    one.output = (std::filesystem::path(batch.output) / std::filesystem::path(input).stem()).string() + ".svdag";
-    if (!batch.workDir.empty()) one.workDir = (std::filesystem::path(batch.workDir) / std::filesystem::path(input).stem()).string();
+    one.output =
+        (std::filesystem::path(batch.output) / std::filesystem::path(input).stem()).string() +
+        ".svdag";
+    if (!batch.workDir.empty())
+      one.workDir =
+          (std::filesystem::path(batch.workDir) / std::filesystem::path(input).stem()).string();
     try {
       runBuild(one, encoding);
     } catch (const Error& e) {
-      if (batch.strict || e.kind() == ErrorKind::Cancelled) throw;  // a cancel stops the batch, not one input
+      if (batch.strict || e.kind() == ErrorKind::Cancelled)
+        throw;  // a cancel stops the batch, not one input
       failures.push_back(input + ": " + e.what());
       worst = std::max(worst, static_cast<int>(e.kind()));
     }
   }
   for (const std::string& f : failures) std::fprintf(stderr, "svodag: failed: %s\n", f.c_str());
   if (!failures.empty())
-    std::fprintf(stderr, "svodag: %zu of %zu inputs failed\n", failures.size(), batch.inputs.size());
+    std::fprintf(stderr, "svodag: %zu of %zu inputs failed\n", failures.size(),
+                 batch.inputs.size());
   return failures.empty() ? 0 : kSomeInputsLeftOut;
 }
 
@@ -156,71 +187,113 @@ int main(int argc, char** argv) {
   std::string memory;
   // What build and plan share: the inputs and every parameter of the grid.
   auto addGridOptions = [&](CLI::App* cmd) {
-    cmd->add_option("inputs", build.inputs, "meshes (.ply, .obj, .stl, .off, .drc); several build their union")->required();
-    auto* depthOpt = cmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")->check(CLI::Range(3, 21));
-    cmd->add_option("-s,--voxel-size", build.voxelSize, "voxel edge in world units (instead of --depth)")->excludes(depthOpt);
-    cmd->add_option("-m,--mode", build.mode, "conservative (default), thin, sample or exact (docs/robustness.md)");
-    cmd->add_option("--fill", build.fill, "surface (default) or solid: the voxels whose centre is inside the closed mesh");
-    cmd->add_flag("--skip-bad", build.skipBad, "drop triangles with bad indices or NaN vertices and report how many");
-    cmd->add_option("-t,--threads", build.threads, "worker threads (default: one per core); the output does not depend on it");
-    cmd->add_flag("-f,--force", force, "replace the output if it exists, and start over in a work directory made for another build");
-    cmd->add_option("--memory", memory, "bound on the build's resident memory, e.g. 512M, 4G (default: half of the machine's)");
-    cmd->add_option("--tile-depth", build.tileDepth, "tiles of 2^K voxels per axis (default: from --memory); the output does not depend on it")->check(CLI::Range(3, 21));
-    cmd->add_option("--progress", build.progress, "human, json or none (default: human on a terminal, else none)");
-    cmd->add_flag("--strict", build.strict, "a bad input file fails the build (default: reported and left out)");
+    cmd->add_option("inputs", build.inputs,
+                    "meshes (.ply, .obj, .stl, .off, .drc); several build their union")
+        ->required();
+    auto* depthOpt = cmd->add_option("-d,--depth", build.depth, "grid of 2^N voxels per axis")
+                         ->check(CLI::Range(3, 21));
+    cmd->add_option("-s,--voxel-size", build.voxelSize,
+                    "voxel edge in world units (instead of --depth)")
+        ->excludes(depthOpt);
+    cmd->add_option("-m,--mode", build.mode,
+                    "conservative (default), thin, sample or exact (docs/robustness.md)");
+    cmd->add_option(
+        "--fill", build.fill,
+        "surface (default) or solid: the voxels whose centre is inside the closed mesh");
+    cmd->add_flag("--skip-bad", build.skipBad,
+                  "drop triangles with bad indices or NaN vertices and report how many");
+    cmd->add_option("-t,--threads", build.threads,
+                    "worker threads (default: one per core); the output does not depend on it");
+    cmd->add_flag("-f,--force", force,
+                  "replace the output if it exists, and start over in a work directory made for "
+                  "another build");
+    cmd->add_option(
+        "--memory", memory,
+        "bound on the build's resident memory, e.g. 512M, 4G (default: half of the machine's)");
+    cmd->add_option("--tile-depth", build.tileDepth,
+                    "tiles of 2^K voxels per axis (default: from --memory); the output does not "
+                    "depend on it")
+        ->check(CLI::Range(3, 21));
+    cmd->add_option("--progress", build.progress,
+                    "human, json or none (default: human on a terminal, else none)");
+    cmd->add_flag("--strict", build.strict,
+                  "a bad input file fails the build (default: reported and left out)");
   };
   auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
   addGridOptions(buildCmd);
   buildCmd->add_option("-o,--output", build.output, "the .svdag file to write")->required();
-  buildCmd->add_option("--work", build.workDir, "work directory: a rerun of an interrupted build continues there (default: OUTPUT.work, removed when done)");
-  buildCmd->add_flag("--keep-work", build.keepWork, "keep the bins and tile DAGs in the work directory");
+  buildCmd->add_option("--work", build.workDir,
+                       "work directory: a rerun of an interrupted build continues there (default: "
+                       "OUTPUT.work, removed when done)");
+  buildCmd->add_flag("--keep-work", build.keepWork,
+                     "keep the bins and tile DAGs in the work directory");
   std::string maxDisk;
-  buildCmd->add_option("--max-voxels", build.maxVoxels, "stop the build (exit 7) once its tiles hold more voxels than this (default: no limit)");
-  buildCmd->add_option("--max-disk", maxDisk, "stop the build (exit 7) before its work directory holds more than this, e.g. 20G (default: no limit)");
+  buildCmd->add_option(
+      "--max-voxels", build.maxVoxels,
+      "stop the build (exit 7) once its tiles hold more voxels than this (default: no limit)");
+  buildCmd->add_option("--max-disk", maxDisk,
+                       "stop the build (exit 7) before its work directory holds more than this, "
+                       "e.g. 20G (default: no limit)");
   EncodingChoice encoding;
   auto addEncodingOptions = [&](CLI::App* cmd) {
-    cmd->add_option("--encoding", encoding.name, "plain (default: version 1) or compact (version 2, docs/compact.md)")
+    cmd->add_option("--encoding", encoding.name,
+                    "plain (default: version 1) or compact (version 2, docs/compact.md)")
         ->check(CLI::IsMember({"plain", "compact"}));
-    cmd->add_option("--symmetry", encoding.symmetry, "compact: reduce under 8 reflections or all 48 cube transforms (default)")
+    cmd->add_option("--symmetry", encoding.symmetry,
+                    "compact: reduce under 8 reflections or all 48 cube transforms (default)")
         ->check(CLI::IsMember({8, 48}));
   };
   addEncodingOptions(buildCmd);
   bool each = false;
-  buildCmd->add_flag("--each", each, "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
+  buildCmd->add_flag("--each", each,
+                     "one DAG per input, into the directory given by -o (DIR/NAME.svdag)");
 
   // The same build in steps, for a cluster (docs/cluster.md).
-  auto* planCmd = app.add_subcommand("plan", "scan and partition into a shared work directory, and print the number of tile jobs");
+  auto* planCmd = app.add_subcommand(
+      "plan", "scan and partition into a shared work directory, and print the number of tile jobs");
   addGridOptions(planCmd);
-  planCmd->add_option("--work", build.workDir, "the work directory, on a file system every tile job can reach")->required();
+  planCmd
+      ->add_option("--work", build.workDir,
+                   "the work directory, on a file system every tile job can reach")
+      ->required();
   ShardOptions shard;
   std::string shardText;
-  auto* tileCmd = app.add_subcommand("tile", "build the tiles of one shard of a planned work directory: those whose index is I (mod N)");
+  auto* tileCmd = app.add_subcommand(
+      "tile",
+      "build the tiles of one shard of a planned work directory: those whose index is I (mod N)");
   tileCmd->add_option("--work", shard.workDir, "the planned work directory")->required();
   tileCmd->add_option("--shard", shardText, "I/N: this job's shard, 0 <= I < N")->required();
   tileCmd->add_option("-t,--threads", shard.threads, "worker threads (default: one per core)");
-  tileCmd->add_option("--memory", memory, "bound on resident memory (default: half of the machine's)");
+  tileCmd->add_option("--memory", memory,
+                      "bound on resident memory (default: half of the machine's)");
   tileCmd->add_option("--progress", shard.progress, "human, json or none (default: none)");
   MergePlanOptions mergePlan;
-  auto* mergeCmd = app.add_subcommand("merge", "check that every tile of a planned work directory is there, merge them, write the file");
+  auto* mergeCmd = app.add_subcommand(
+      "merge",
+      "check that every tile of a planned work directory is there, merge them, write the file");
   mergeCmd->add_option("--work", mergePlan.workDir, "the planned work directory")->required();
   mergeCmd->add_option("-o,--output", mergePlan.output, "the .svdag file to write")->required();
   mergeCmd->add_option("-t,--threads", mergePlan.threads, "worker threads (default: one per core)");
-  mergeCmd->add_option("--memory", memory, "bound on resident memory (default: half of the machine's)");
+  mergeCmd->add_option("--memory", memory,
+                       "bound on resident memory (default: half of the machine's)");
   mergeCmd->add_option("--progress", mergePlan.progress, "human, json or none (default: none)");
   mergeCmd->add_flag("-f,--force", force, "replace the output if it exists");
-  mergeCmd->add_flag("--keep-work", mergePlan.keepWork, "keep the bins and tile DAGs in the work directory");
+  mergeCmd->add_flag("--keep-work", mergePlan.keepWork,
+                     "keep the bins and tile DAGs in the work directory");
 
   std::string path;
   auto* infoCmd = app.add_subcommand("info", "header, depth and nodes per level of a .svdag file");
   infoCmd->add_option("file", path)->required();
-  auto* verifyCmd = app.add_subcommand("verify", "validate a .svdag file completely, minimality included");
+  auto* verifyCmd =
+      app.add_subcommand("verify", "validate a .svdag file completely, minimality included");
   verifyCmd->add_option("file", path)->required();
   VdbCommands vdbCommands;
   addVdbCommands(app, vdbCommands);
   RenderCommand renderCommand;
   addRenderCommand(app, renderCommand);
   std::string in, out;
-  auto* convertCmd = app.add_subcommand("convert", "rewrite a mesh as binary little-endian PLY, or a .svdag in another encoding");
+  auto* convertCmd = app.add_subcommand(
+      "convert", "rewrite a mesh as binary little-endian PLY, or a .svdag in another encoding");
   convertCmd->add_option("input", in, "the mesh, or a .svdag file")->required();
   convertCmd->add_option("-o,--output", out, "the .ply file, or the .svdag file")->required();
   convertCmd->add_flag("-f,--force", force, "replace the output if it exists");
@@ -248,7 +321,8 @@ int main(int argc, char** argv) {
       build.force = force;
       build.planOnly = true;
       build.workDir = std::filesystem::absolute(build.workDir).string();
-      for (std::string& input : build.inputs) input = std::filesystem::absolute(input).string();  // tile jobs may run elsewhere
+      for (std::string& input : build.inputs)
+        input = std::filesystem::absolute(input).string();  // tile jobs may run elsewhere
       const BuildReport r = svodag::build(build);
       std::printf("%llu tile jobs\n", static_cast<unsigned long long>(r.tiles));
       return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
@@ -267,9 +341,13 @@ int main(int argc, char** argv) {
       }
       if (!memory.empty()) shard.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = buildShard(shard);
-      std::fprintf(stderr, "%s: shard %d/%d: %llu tiles built (%llu of the plan's tiles were there already), %llu voxels in this shard's tiles, %.2f s\n", shard.workDir.c_str(),
-                   shard.shard, shard.shards, static_cast<unsigned long long>(r.tilesBuilt),
-                   static_cast<unsigned long long>(r.tileJobsReused), static_cast<unsigned long long>(r.voxels), r.seconds);
+      std::fprintf(stderr,
+                   "%s: shard %d/%d: %llu tiles built (%llu of the plan's tiles were there "
+                   "already), %llu voxels in this shard's tiles, %.2f s\n",
+                   shard.workDir.c_str(), shard.shard, shard.shards,
+                   static_cast<unsigned long long>(r.tilesBuilt),
+                   static_cast<unsigned long long>(r.tileJobsReused),
+                   static_cast<unsigned long long>(r.voxels), r.seconds);
       return 0;
     }
     if (*mergeCmd) {
@@ -277,9 +355,11 @@ int main(int argc, char** argv) {
       mergePlan.force = force;
       if (!memory.empty()) mergePlan.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = mergePlanned(mergePlan);
-      std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n", mergePlan.output.c_str(),
-                   static_cast<unsigned long long>(r.tiles), static_cast<unsigned long long>(r.voxels),
-                   static_cast<unsigned long long>(r.dagNodes), static_cast<unsigned long long>(r.fileBytes), r.seconds);
+      std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n",
+                   mergePlan.output.c_str(), static_cast<unsigned long long>(r.tiles),
+                   static_cast<unsigned long long>(r.voxels),
+                   static_cast<unsigned long long>(r.dagNodes),
+                   static_cast<unsigned long long>(r.fileBytes), r.seconds);
       return 0;
     }
     if (*infoCmd) return runInfo(path);
@@ -288,7 +368,9 @@ int main(int argc, char** argv) {
     if (renderCommand.chosen()) runSiblingInstead("svodag-render", argv);
     if (*convertCmd && std::filesystem::path(in).extension() == ".svdag") {
       refuseToReplace(out, force);
-      if (convertCmd->count("--encoding") == 0) throw Error(ErrorKind::Usage, in + ": convert of a .svdag needs --encoding plain or compact");
+      if (convertCmd->count("--encoding") == 0)
+        throw Error(ErrorKind::Usage,
+                    in + ": convert of a .svdag needs --encoding plain or compact");
       writeEncoded(in, out, encoding.name, encoding.symmetry);
       return 0;
     }
@@ -296,10 +378,12 @@ int main(int argc, char** argv) {
       if (convertCmd->count("--encoding") || convertCmd->count("--symmetry"))
         throw Error(ErrorKind::Usage, in + ": --encoding and --symmetry are for a .svdag input");
       refuseToReplace(out, force);
-      const InputFile input(in);  // refused before its extension is looked at if it is not a regular file
+      const InputFile input(
+          in);  // refused before its extension is looked at if it is not a regular file
       std::vector<std::string> warnings;
       writeBinaryPly(readMesh(in, &warnings), out);
-      for (const std::string& warning : warnings) std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
+      for (const std::string& warning : warnings)
+        std::fprintf(stderr, "svodag: warning: %s\n", warning.c_str());
       return 0;
     }
   } catch (...) {

@@ -47,20 +47,26 @@ uint64_t statsBytes(const DagView& dag) {
   const double tree = interior * sizeof(SvoNode) + leaves * sizeof(uint64_t);
   double largestEncoding = 0;
   for (Encoding e : {Encoding::PointerSvo, Encoding::MaskPointerSvo, Encoding::BreadthFirstSvo})
-    largestEncoding = std::max(largestEncoding, double(svoEncodingBytes(e, uint64_t(std::min(interior, 1.8e19)), svoNodes.back())));
+    largestEncoding = std::max(
+        largestEncoding,
+        double(svoEncodingBytes(e, uint64_t(std::min(interior, 1.8e19)), svoNodes.back())));
   double dagBytes = double(dag.leaves.size_bytes());
   for (auto words : dag.interior) dagBytes += double(words.size_bytes());
   const double grid = double(vdbGridBytes(dag, VdbGridType::Mask));
-  return saturatingSum({leaves * sizeof(Brick), std::max({tree + largestEncoding, 2 * dagBytes, grid})});
+  return saturatingSum(
+      {leaves * sizeof(Brick), std::max({tree + largestEncoding, 2 * dagBytes, grid})});
 }
 
-void checkExpansionFits(const std::string& what, const std::string& task, uint64_t bytes, uint64_t limit) {
+void checkExpansionFits(const std::string& what, const std::string& task, uint64_t bytes,
+                        uint64_t limit) {
   if (bytes > limit)
-    throw Error(ErrorKind::Usage, what + ": " + task + " would need about " + aboutBytes(bytes) + " of memory; the limit is " +
-                                      aboutBytes(limit) + " (--memory raises it)");
+    throw Error(ErrorKind::Usage, what + ": " + task + " would need about " + aboutBytes(bytes) +
+                                      " of memory; the limit is " + aboutBytes(limit) +
+                                      " (--memory raises it)");
 }
 
-DagStats computeStats(const SvdagContents& file, const std::string& name, const std::string& scratchDir, uint64_t memoryLimit) {
+DagStats computeStats(const SvdagContents& file, const std::string& name,
+                      const std::string& scratchDir, uint64_t memoryLimit) {
   checkExpansionFits(name, "stats", statsBytes(file.dag), memoryLimit);
   DagStats stats;
   stats.depth = file.dag.depth;
@@ -71,14 +77,23 @@ DagStats computeStats(const SvdagContents& file, const std::string& name, const 
   const VoxelSet voxels = decodeDag(file.dag);
   {
     const Svo svo = buildSvo(voxels);
-    stats.sizes.push_back({encodingKey(Encoding::PointerSvo), encodingName(Encoding::PointerSvo), encodePointerSvo(svo).size()});
-    stats.sizes.push_back({encodingKey(Encoding::MaskPointerSvo), encodingName(Encoding::MaskPointerSvo), encodeMaskPointerSvo(svo).size()});
-    stats.sizes.push_back({encodingKey(Encoding::BreadthFirstSvo), encodingName(Encoding::BreadthFirstSvo), encodeBreadthFirstSvo(svo).size()});
+    stats.sizes.push_back({encodingKey(Encoding::PointerSvo), encodingName(Encoding::PointerSvo),
+                           encodePointerSvo(svo).size()});
+    stats.sizes.push_back({encodingKey(Encoding::MaskPointerSvo),
+                           encodingName(Encoding::MaskPointerSvo),
+                           encodeMaskPointerSvo(svo).size()});
+    stats.sizes.push_back({encodingKey(Encoding::BreadthFirstSvo),
+                           encodingName(Encoding::BreadthFirstSvo),
+                           encodeBreadthFirstSvo(svo).size()});
   }
-  stats.sizes.push_back({encodingKey(Encoding::MaskPointerDag), encodingName(Encoding::MaskPointerDag), encodeMaskPointerDag(file.dag).size()});
+  stats.sizes.push_back({encodingKey(Encoding::MaskPointerDag),
+                         encodingName(Encoding::MaskPointerDag),
+                         encodeMaskPointerDag(file.dag).size()});
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
-    stats.sizes.push_back({compactEncodingKey(group), compactEncodingName(group), compactBuffer(encodeCompact(symmetricDagOf(file.dag, group))).size()});
-  const VdbSizes vdb = measureVdb(voxels, file.transform, scratchDir + "/svodag-stats-" + std::to_string(::getpid()) + ".vdb");
+    stats.sizes.push_back({compactEncodingKey(group), compactEncodingName(group),
+                           compactBuffer(encodeCompact(symmetricDagOf(file.dag, group))).size()});
+  const VdbSizes vdb = measureVdb(
+      voxels, file.transform, scratchDir + "/svodag-stats-" + std::to_string(::getpid()) + ".vdb");
   stats.sizes.push_back({"openvdb_memory", "OpenVDB MaskGrid in memory", vdb.memUsageBytes});
   stats.sizes.push_back({"openvdb_file", "OpenVDB .vdb file", vdb.fileBytes});
   stats.sizes.push_back({"svdag_file", ".svdag file", file.fileBytes});
@@ -88,15 +103,20 @@ DagStats computeStats(const SvdagContents& file, const std::string& name, const 
 std::string statsJson(const DagStats& stats) {
   nlohmann::json sizes = nlohmann::json::object();
   for (const EncodedSize& s : stats.sizes)
-    sizes[s.key] = {{"bytes", s.bytes}, {"bits_per_voxel", stats.voxels ? 8.0 * double(s.bytes) / double(stats.voxels) : 0.0}};
+    sizes[s.key] = {
+        {"bytes", s.bytes},
+        {"bits_per_voxel", stats.voxels ? 8.0 * double(s.bytes) / double(stats.voxels) : 0.0}};
   nlohmann::json levels = nlohmann::json::array();
   for (size_t l = 0; l < stats.dagNodesPerLevel.size(); ++l)
-    levels.push_back({{"level", l}, {"svo_nodes", stats.svoNodesPerLevel[l]}, {"dag_nodes", stats.dagNodesPerLevel[l]}});
+    levels.push_back({{"level", l},
+                      {"svo_nodes", stats.svoNodesPerLevel[l]},
+                      {"dag_nodes", stats.dagNodesPerLevel[l]}});
   uint64_t svo = 0, dag = 0;
-  for (size_t l = 0; l < stats.dagNodesPerLevel.size(); ++l) svo += stats.svoNodesPerLevel[l], dag += stats.dagNodesPerLevel[l];
-  return nlohmann::json{{"depth", stats.depth},       {"resolution", uint64_t{1} << stats.depth},
-                        {"voxels", stats.voxels},     {"svo_nodes", svo},
-                        {"dag_nodes", dag},           {"sizes", sizes},
+  for (size_t l = 0; l < stats.dagNodesPerLevel.size(); ++l)
+    svo += stats.svoNodesPerLevel[l], dag += stats.dagNodesPerLevel[l];
+  return nlohmann::json{{"depth", stats.depth},   {"resolution", uint64_t{1} << stats.depth},
+                        {"voxels", stats.voxels}, {"svo_nodes", svo},
+                        {"dag_nodes", dag},       {"sizes", sizes},
                         {"levels", levels}}
       .dump(2);
 }
@@ -105,28 +125,33 @@ std::string statsTable(const DagStats& stats) {
   std::string out;
   char line[256];
   std::snprintf(line, sizeof line, "depth %d (%llu^3), %llu voxels\n\n", stats.depth,
-                static_cast<unsigned long long>(uint64_t{1} << stats.depth), static_cast<unsigned long long>(stats.voxels));
+                static_cast<unsigned long long>(uint64_t{1} << stats.depth),
+                static_cast<unsigned long long>(stats.voxels));
   out += line;
   std::snprintf(line, sizeof line, "%-28s %16s %12s\n", "encoding", "bytes", "bits/voxel");
   out += line;
   for (const EncodedSize& s : stats.sizes) {
-    std::snprintf(line, sizeof line, "%-28s %16llu %12.4f\n", s.name.c_str(), static_cast<unsigned long long>(s.bytes),
+    std::snprintf(line, sizeof line, "%-28s %16llu %12.4f\n", s.name.c_str(),
+                  static_cast<unsigned long long>(s.bytes),
                   stats.voxels ? 8.0 * double(s.bytes) / double(stats.voxels) : 0.0);
     out += line;
   }
-  std::snprintf(line, sizeof line, "\n%5s %16s %16s %10s\n", "level", "SVO nodes", "DAG nodes", "SVO/DAG");
+  std::snprintf(line, sizeof line, "\n%5s %16s %16s %10s\n", "level", "SVO nodes", "DAG nodes",
+                "SVO/DAG");
   out += line;
   uint64_t svo = 0, dag = 0;
   for (size_t l = 0; l < stats.dagNodesPerLevel.size(); ++l) {
     svo += stats.svoNodesPerLevel[l];
     dag += stats.dagNodesPerLevel[l];
-    std::snprintf(line, sizeof line, "%5zu %16llu %16llu %10.2f\n", l, static_cast<unsigned long long>(stats.svoNodesPerLevel[l]),
+    std::snprintf(line, sizeof line, "%5zu %16llu %16llu %10.2f\n", l,
+                  static_cast<unsigned long long>(stats.svoNodesPerLevel[l]),
                   static_cast<unsigned long long>(stats.dagNodesPerLevel[l]),
                   double(stats.svoNodesPerLevel[l]) / double(stats.dagNodesPerLevel[l]));
     out += line;
   }
-  std::snprintf(line, sizeof line, "%5s %16llu %16llu %10.2f\n", "all", static_cast<unsigned long long>(svo),
-                static_cast<unsigned long long>(dag), double(svo) / double(dag));
+  std::snprintf(line, sizeof line, "%5s %16llu %16llu %10.2f\n", "all",
+                static_cast<unsigned long long>(svo), static_cast<unsigned long long>(dag),
+                double(svo) / double(dag));
   out += line;
   return out;
 }

@@ -8,7 +8,8 @@
 
 namespace svodag::svdag {
 
-static_assert(std::endian::native == std::endian::little, "the .svdag layout is read in place: little-endian hosts only");
+static_assert(std::endian::native == std::endian::little,
+              "the .svdag layout is read in place: little-endian hosts only");
 
 // 0x89 catches 7-bit transfers; \r\n and \x1a\n catch text-mode conversions.
 inline constexpr uint8_t kMagic[8] = {0x89, 'S', 'V', 'D', '\r', '\n', 0x1a, '\n'};
@@ -60,7 +61,7 @@ inline constexpr uint64_t kSectionAlignment = 8;
 // make that large, deep or numerous. Real metadata is a few hundred bytes,
 // 3 levels and a few dozen values.
 inline constexpr uint64_t kMaxMetadataBytes = uint64_t{4} << 20;
-inline constexpr int kMaxMetadataDepth = 64;                       // nested objects and arrays
+inline constexpr int kMaxMetadataDepth = 64;                      // nested objects and arrays
 inline constexpr uint64_t kMaxMetadataItems = uint64_t{1} << 18;  // values and keys
 
 }  // namespace svodag::svdag

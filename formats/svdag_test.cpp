@@ -20,7 +20,9 @@ namespace svodag {
 namespace {
 
 std::string scratch(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("svodag-test-" + std::to_string(::getpid()) + "-" + name)).string();
+  return (std::filesystem::temp_directory_path() /
+          ("svodag-test-" + std::to_string(::getpid()) + "-" + name))
+      .string();
 }
 
 using testing::parseError;
@@ -41,7 +43,8 @@ std::vector<uint8_t> withMetadata(std::vector<uint8_t> bytes, const std::string&
   entry.length = entry.itemCount = text.size();
   entry.checksum = XXH3_64bits(text.data(), text.size());
   std::memcpy(bytes.data() + at, &entry, sizeof entry);
-  header.tableChecksum = XXH3_64bits(bytes.data() + svdag::kTableOffset, header.sectionCount * sizeof(svdag::SectionEntry));
+  header.tableChecksum = XXH3_64bits(bytes.data() + svdag::kTableOffset,
+                                     header.sectionCount * sizeof(svdag::SectionEntry));
   header.headerChecksum = XXH3_64bits(&header, offsetof(svdag::FileHeader, headerChecksum));
   std::memcpy(bytes.data(), &header, sizeof header);
   return bytes;
@@ -57,7 +60,9 @@ std::vector<uint8_t> smallFile() {
   return bytes;
 }
 
-std::string nested(int depth) { return R"({"a":)" + std::string(depth - 1, '[') + std::string(depth - 1, ']') + "}"; }
+std::string nested(int depth) {
+  return R"({"a":)" + std::string(depth - 1, '[') + std::string(depth - 1, ']') + "}";
+}
 
 }  // namespace
 
@@ -108,7 +113,9 @@ TEST(Svdag, WriterRefusesEmptyAndNonMinimalDags) {
   ASSERT_GE(dag.leaves.size(), 2u);
   std::swap(dag.leaves[0], dag.leaves[1]);
   EXPECT_THROW(writeSvdag(path, dag.view(), kTransform, "{}"), Error);
-  EXPECT_THROW(writeSvdag(path, reduceToDag(buildSvo(testing::randomSurfaceVoxels(6, 3))).view(), kTransform, "not json"), Error);
+  EXPECT_THROW(writeSvdag(path, reduceToDag(buildSvo(testing::randomSurfaceVoxels(6, 3))).view(),
+                          kTransform, "not json"),
+               Error);
   EXPECT_FALSE(std::filesystem::exists(path));
 }
 
@@ -173,23 +180,28 @@ TEST(Svdag, DeeplyNestedMetadataIsRefusedWithItsSectionNamed) {
   // recursively runs out of stack (svodag-serve did, on every listing).
   const std::vector<uint8_t> good = smallFile();
   const std::string deep = nested(200000);
-  EXPECT_EQ(parseError(withMetadata(good, deep)),
-            "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
-  EXPECT_EQ(parseError(withMetadata(good, nested(65))),
-            "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+  EXPECT_EQ(
+      parseError(withMetadata(good, deep)),
+      "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+  EXPECT_EQ(
+      parseError(withMetadata(good, nested(65))),
+      "test.svdag: section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
   EXPECT_EQ(parseError(withMetadata(good, nested(64))), "");
   // The file on disk: the error names it.
   const std::string path = scratch("deep.svdag");
   {
     const auto bytes = withMetadata(good, deep);
-    std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
+    std::ofstream(path, std::ios::binary)
+        .write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
   }
   try {
     SvdagFile::open(path);
     ADD_FAILURE() << "opened";
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Format);
-    EXPECT_EQ(std::string(e.what()), path + ": section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
+    EXPECT_EQ(
+        std::string(e.what()),
+        path + ": section 4 (metadata): metadata is nested deeper than 64 objects and arrays");
   }
   std::filesystem::remove(path);
   // The writer holds itself to the same rules: it never writes what the reader refuses.
@@ -212,12 +224,14 @@ TEST(Svdag, EveryByteOfTheMetadataIsChecked) {
       {"{\"tool\":\"\xf4\x90\x80\x80\"}", "metadata byte 9 is not UTF-8"},  // above U+10FFFF
       {"{\"tool\":\"\xe2\x82\"}", "metadata byte 9 is not UTF-8"},          // cut short
       {"{\"tool\":\"x\"}\xff", "metadata byte 12 is not UTF-8"},
-      {R"({"tool":"x"}{"tool":"y"})", "metadata is not one JSON object: text follows it at byte 12"},
+      {R"({"tool":"x"}{"tool":"y"})",
+       "metadata is not one JSON object: text follows it at byte 12"},
       {R"({"tool":"x"} junk)", "metadata is not one JSON object: text follows it at byte 13"},
       {R"({"tool":"x"}})", "metadata is not one JSON object: text follows it at byte 12"},
       {"\xef\xbb\xbf{\"tool\":\"x\"}", "metadata starts with a byte order mark"},
       {R"({"tool":"x")", "metadata is not a JSON object: invalid JSON at byte 11"},
-      {R"({"tool":"\ud800"})", "metadata is not a JSON object: invalid JSON at byte 15"},  // a lone surrogate escape
+      {R"({"tool":"\ud800"})",
+       "metadata is not a JSON object: invalid JSON at byte 15"},  // a lone surrogate escape
       {R"(["tool"])", "metadata is not a JSON object (its top-level value is not an object)"},
       {R"("tool")", "metadata is not a JSON object (its top-level value is not an object)"},
       {"", "metadata is not a JSON object: the section is empty"},
@@ -230,7 +244,9 @@ TEST(Svdag, EveryByteOfTheMetadataIsChecked) {
     EXPECT_THROW(writeSvdag(path, dag.view(), kTransform, text), Error) << text;
   }
   EXPECT_FALSE(std::filesystem::exists(path));
-  for (const std::string text : {"{\"tool\":\"x\"}\n", " {} ", "{\"caf\xc3\xa9\":\"\xf0\x9f\x98\x80 \xe2\x82\xac\"}", R"({"a":"\u00e9\ud83d\ude00"})"})
+  for (const std::string text :
+       {"{\"tool\":\"x\"}\n", " {} ", "{\"caf\xc3\xa9\":\"\xf0\x9f\x98\x80 \xe2\x82\xac\"}",
+        R"({"a":"\u00e9\ud83d\ude00"})"})
     EXPECT_EQ(parseError(withMetadata(good, text)), "") << text;
 }
 
@@ -241,7 +257,8 @@ TEST(Svdag, MetadataSizeAndItemCountAreBounded) {
   std::string large = R"({"a":")" + std::string(svdag::kMaxMetadataBytes - 8, 'x') + R"("})";
   EXPECT_EQ(parseError(withMetadata(good, large)), "");
   large.insert(6, "x");
-  EXPECT_EQ(parseError(withMetadata(good, large)), where + "metadata of 4194305 bytes is larger than the limit of 4194304");
+  EXPECT_EQ(parseError(withMetadata(good, large)),
+            where + "metadata of 4194305 bytes is larger than the limit of 4194304");
   // Values and keys: the object, its key "a", the array and its elements.
   auto array = [](uint64_t elements) {
     std::string text = R"({"a":[)";
@@ -252,8 +269,10 @@ TEST(Svdag, MetadataSizeAndItemCountAreBounded) {
   EXPECT_EQ(parseError(withMetadata(good, array(svdag::kMaxMetadataItems - 2))),
             where + "metadata holds more than 262144 values and keys");
   std::string keys = "{";
-  for (uint64_t i = 0; i < svdag::kMaxMetadataItems / 2; ++i) keys += (i ? ",\"" : "\"") + std::to_string(i) + "\":0";
-  EXPECT_EQ(parseError(withMetadata(good, keys + "}")), where + "metadata holds more than 262144 values and keys");
+  for (uint64_t i = 0; i < svdag::kMaxMetadataItems / 2; ++i)
+    keys += (i ? ",\"" : "\"") + std::to_string(i) + "\":0";
+  EXPECT_EQ(parseError(withMetadata(good, keys + "}")),
+            where + "metadata holds more than 262144 values and keys");
 }
 
 }  // namespace svodag

@@ -54,7 +54,8 @@ Bytes readFile(const std::string& path) {
 
 void writeFile(const std::string& path, const Bytes& bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
   if (!out) throw std::runtime_error(path + ": cannot write");
 }
 
@@ -129,7 +130,8 @@ Bytes editItem(Bytes b, size_t section, size_t index, const std::function<void(T
 
 // Rebuilds a whole file from section contents (as the writer lays it out),
 // for faults that change a section's size. itemCounts are taken as given.
-Bytes assemble(const FileHeader& header, std::vector<uint64_t> itemCounts, const std::vector<Bytes>& sections) {
+Bytes assemble(const FileHeader& header, std::vector<uint64_t> itemCounts,
+               const std::vector<Bytes>& sections) {
   FileHeader h = header;
   h.sectionCount = static_cast<uint32_t>(sections.size());
   std::vector<SectionEntry> table(sections.size());
@@ -138,8 +140,14 @@ Bytes assemble(const FileHeader& header, std::vector<uint64_t> itemCounts, const
     const bool isMeta = i + 1 == sections.size();
     const bool isLeaf = i + 2 == sections.size();
     offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
-    table[i] = {isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel, isMeta ? 0u : uint32_t(i), offset,
-                sections[i].size(), itemCounts[i], xxh(sections[i].data(), sections[i].size())};
+    table[i] = {isMeta   ? kMetadata
+                : isLeaf ? kLeafLevel
+                         : kInteriorLevel,
+                isMeta ? 0u : uint32_t(i),
+                offset,
+                sections[i].size(),
+                itemCounts[i],
+                xxh(sections[i].data(), sections[i].size())};
     offset += sections[i].size();
   }
   Bytes b(offset, 0);
@@ -174,7 +182,8 @@ std::string parseMessage(const Bytes& b, const std::string& name) {
   std::vector<uint64_t> aligned((b.size() + 7) / 8);
   if (!b.empty()) std::memcpy(aligned.data(), b.data(), b.size());
   try {
-    parseSvdag(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(aligned.data()), b.size()), name);
+    parseSvdag(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(aligned.data()), b.size()),
+               name);
     return {};
   } catch (const Error& e) {
     return e.what();
@@ -202,7 +211,8 @@ int main(int argc, char** argv) {
   for (int bit : {1, 2}) keys.push_back((uint64_t{5} << 6 | 7) << 6 | uint64_t(bit));
   const VoxelSet set = voxelSetFromKeys(5, keys);
   const Dag dag = reduceToDag(buildSvo(set));
-  const std::string metadata = R"({"generator":"make_corpus","purpose":"seed for the .svdag reader fuzzer"})";
+  const std::string metadata =
+      R"({"generator":"make_corpus","purpose":"seed for the .svdag reader fuzzer"})";
 
   const std::filesystem::path validPath = dir / "valid-small.svdag";
   writeSvdag(validPath.string(), dag.view(), WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata);
@@ -212,8 +222,8 @@ int main(int argc, char** argv) {
 
   // What the generator relies on below.
   const auto& root = dag.interior[0];
-  if (sectionCount != 5 || root.size() != 4 || std::popcount(childMaskOf(root[0])) != 3 || dag.leaves.size() < 2 ||
-      dag.interior[1].size() < 2) {
+  if (sectionCount != 5 || root.size() != 4 || std::popcount(childMaskOf(root[0])) != 3 ||
+      dag.leaves.size() < 2 || dag.interior[1].size() < 2) {
     std::cerr << "make_corpus: the DAG does not have the expected shape\n";
     return 1;
   }
@@ -234,13 +244,15 @@ int main(int argc, char** argv) {
     // The shallowest grid (the root sits right above the leaves) and a deeper
     // one with more sharing, so the fuzzer starts from several shapes.
     const std::filesystem::path d3 = dir / "valid-depth-3.svdag";
-    writeSvdag(d3.string(), reduceToDag(buildSvo(voxelSetFromKeys(3, {0, 5, 64, 130, 200, 511}))).view(),
+    writeSvdag(d3.string(),
+               reduceToDag(buildSvo(voxelSetFromKeys(3, {0, 5, 64, 130, 200, 511}))).view(),
                WorldTransform{{0.0, 0.0, 0.0}, 1.0}, "{}");
     add("valid-depth-3.svdag", readFile(d3.string()), "");
     std::vector<uint64_t> deep;
     uint64_t x = 12345;
     for (int i = 0; i < 300; ++i) {
-      x = x * 6364136223846793005ULL + 1442695040888963407ULL;  // a fixed LCG: the file is reproducible
+      x = x * 6364136223846793005ULL +
+          1442695040888963407ULL;  // a fixed LCG: the file is reproducible
       const uint64_t key = (x >> 40) & ((uint64_t{1} << 24) - 1);
       deep.push_back(key & ~uint64_t{0x3f000});  // repeat patterns so subtrees are shared
     }
@@ -249,11 +261,13 @@ int main(int argc, char** argv) {
                WorldTransform{{10.0, -20.0, 30.0}, 0.5}, R"({"source":"make_corpus","depth":8})");
     add("valid-depth-8.svdag", readFile(d8.string()), "");
     // Version 2: compact levels, under each group.
-    const std::filesystem::path c8 = dir / "valid-compact-8.svdag", c48 = dir / "valid-compact-48.svdag";
-    writeCompactSvdag(c8.string(), dag.view(), SymmetryGroup::Reflections, WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata);
+    const std::filesystem::path c8 = dir / "valid-compact-8.svdag",
+                                c48 = dir / "valid-compact-48.svdag";
+    writeCompactSvdag(c8.string(), dag.view(), SymmetryGroup::Reflections,
+                      WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata);
     add("valid-compact-8.svdag", readFile(c8.string()), "");
-    writeCompactSvdag(c48.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(), SymmetryGroup::Full,
-                      WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}");
+    writeCompactSvdag(c48.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
+                      SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}");
     add("valid-compact-48.svdag", readFile(c48.string()), "");
   }
 
@@ -264,14 +278,18 @@ int main(int argc, char** argv) {
       "section table: file is truncated");
   {
     const SectionEntry e = entryOf(valid, 1);
-    add("bad-truncated-in-section.svdag", prefix(e.offset + e.length / 2), "section 1 (interior level 1): file is truncated");
+    add("bad-truncated-in-section.svdag", prefix(e.offset + e.length / 2),
+        "section 1 (interior level 1): file is truncated");
   }
   add("bad-truncated-last-byte.svdag", prefix(valid.size() - 1), "(metadata): file is truncated");
 
   // Magic bytes.
   {
     Bytes b = valid;
-    std::memcpy(b.data(), "\x7f" "ELF\x02\x01\x01\x00", 8);
+    std::memcpy(b.data(),
+                "\x7f"
+                "ELF\x02\x01\x01\x00",
+                8);
     add("bad-magic.svdag", b, "wrong magic bytes: not a .svdag file");
   }
   {
@@ -293,16 +311,24 @@ int main(int argc, char** argv) {
     putHeader(b, h);
     add("bad-header-checksum.svdag", b, "header: checksum mismatch");
   }
-  add("bad-version-3.svdag", editHeader(valid, [](FileHeader& h) { h.version = 3; }), "unknown version 3");
-  add("bad-version-2-plain-levels.svdag", editHeader(valid, [](FileHeader& h) { h.version = 2; }), "where kind 4 is expected");
-  add("bad-header-flags.svdag", editHeader(valid, [](FileHeader& h) { h.flags = 1; }), "unknown flags 1");
-  add("bad-depth-22.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 22; }), "depth 22 outside [3, 21]");
-  add("bad-depth-2.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 2; }), "depth 2 outside [3, 21]");
-  add("bad-voxel-size-zero.svdag", editHeader(valid, [](FileHeader& h) { h.voxelSize = 0.0; }), "world transform");
-  add("bad-origin-nan.svdag", editHeader(valid, [](FileHeader& h) { h.origin[1] = std::nan(""); }), "world transform");
+  add("bad-version-3.svdag", editHeader(valid, [](FileHeader& h) { h.version = 3; }),
+      "unknown version 3");
+  add("bad-version-2-plain-levels.svdag", editHeader(valid, [](FileHeader& h) { h.version = 2; }),
+      "where kind 4 is expected");
+  add("bad-header-flags.svdag", editHeader(valid, [](FileHeader& h) { h.flags = 1; }),
+      "unknown flags 1");
+  add("bad-depth-22.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 22; }),
+      "depth 22 outside [3, 21]");
+  add("bad-depth-2.svdag", editHeader(valid, [](FileHeader& h) { h.depth = 2; }),
+      "depth 2 outside [3, 21]");
+  add("bad-voxel-size-zero.svdag", editHeader(valid, [](FileHeader& h) { h.voxelSize = 0.0; }),
+      "world transform");
+  add("bad-origin-nan.svdag", editHeader(valid, [](FileHeader& h) { h.origin[1] = std::nan(""); }),
+      "world transform");
   add("bad-section-count.svdag", editHeader(valid, [](FileHeader& h) { h.sectionCount = 4; }),
       "4 sections, depth 5 needs 5");
-  add("bad-voxel-count.svdag", editHeader(valid, [](FileHeader& h) { h.voxelCount += 1; }), "header: voxel count");
+  add("bad-voxel-count.svdag", editHeader(valid, [](FileHeader& h) { h.voxelCount += 1; }),
+      "header: voxel count");
 
   // Section table.
   {
@@ -318,7 +344,8 @@ int main(int argc, char** argv) {
     putEntry(b, 0, last);
     putEntry(b, meta, first);
     sealTable(b);
-    add("bad-section-kind-order.svdag", b, "section 0 (interior level 0): kind 3 level 0 where kind 1 is expected");
+    add("bad-section-kind-order.svdag", b,
+        "section 0 (interior level 0): kind 3 level 0 where kind 1 is expected");
   }
   add("bad-section-level.svdag", editEntry(valid, 2, [](SectionEntry& e) { e.level = 1; }),
       "kind 1 level 1 where kind 1 is expected");
@@ -347,7 +374,8 @@ int main(int argc, char** argv) {
     b.insert(b.end(), 8, 0);
     add("bad-trailing-bytes.svdag", b, "8 bytes follow the last section");
   }
-  add("bad-section-past-end.svdag", editEntry(valid, meta, [](SectionEntry& e) { e.length += 1000; }),
+  add("bad-section-past-end.svdag",
+      editEntry(valid, meta, [](SectionEntry& e) { e.length += 1000; }),
       "(metadata): file is truncated");
   add("bad-empty-level.svdag", editEntry(valid, 1, [](SectionEntry& e) { e.length = 0; }),
       "section 1 (interior level 1): the level is empty");
@@ -361,46 +389,57 @@ int main(int argc, char** argv) {
   {
     Bytes b = valid;
     b[entryOf(b, leaf).offset] ^= 0x10;  // one flipped bit, no reseal
-    add("bad-section-checksum.svdag", b, "(leaf level 3): checksum mismatch: the section is corrupt");
+    add("bad-section-checksum.svdag", b,
+        "(leaf level 3): checksum mismatch: the section is corrupt");
   }
   {
     Bytes b = valid;
     b[entryOf(b, 0).offset + 4] ^= 0x01;  // a child reference of the root
-    add("bad-section-checksum-root.svdag", b, "(interior level 0): checksum mismatch: the section is corrupt");
+    add("bad-section-checksum-root.svdag", b,
+        "(interior level 0): checksum mismatch: the section is corrupt");
   }
-  add("bad-metadata-item-count.svdag", editEntry(valid, meta, [](SectionEntry& e) { e.itemCount += 1; }),
-      "(metadata): item count");
+  add("bad-metadata-item-count.svdag",
+      editEntry(valid, meta, [](SectionEntry& e) { e.itemCount += 1; }), "(metadata): item count");
   add("bad-node-count.svdag", editEntry(valid, 1, [](SectionEntry& e) { e.itemCount += 1; }),
       "section 1 (interior level 1): holds");
-  add("bad-leaf-count.svdag", editEntry(valid, leaf, [](SectionEntry& e) { e.itemCount -= 1; }), "leaves, the section table says");
+  add("bad-leaf-count.svdag", editEntry(valid, leaf, [](SectionEntry& e) { e.itemCount -= 1; }),
+      "leaves, the section table says");
 
   // Nodes.
-  add("bad-node-reserved-bits.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0x100; }),
+  add("bad-node-reserved-bits.svdag",
+      editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0x100; }),
       "node 0 (word 0): reserved header bits are set");
-  add("bad-node-no-children.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w &= ~0xffu; }),
+  add("bad-node-no-children.svdag",
+      editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w &= ~0xffu; }),
       "node 0 (word 0) has no children");
-  add("bad-node-runs-past-end.svdag", editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0xff; }),
+  add("bad-node-runs-past-end.svdag",
+      editItem<uint32_t>(valid, 0, 0, [](uint32_t& w) { w |= 0xff; }),
       "runs past the end of the level");
-  add("bad-empty-leaf.svdag", editItem<uint64_t>(valid, leaf, 1, [](uint64_t& m) { m = 0; }), "leaf 1 is empty");
+  add("bad-empty-leaf.svdag", editItem<uint64_t>(valid, leaf, 1, [](uint64_t& m) { m = 0; }),
+      "leaf 1 is empty");
   {
     // A second root node: the level structure is fine, the root count is not.
     std::vector<Bytes> sections = sectionsOf(valid);
     std::vector<uint64_t> counts = itemCountsOf(valid);
     sections[0].insert(sections[0].end(), sections[0].begin(), sections[0].end());
     counts[0] = 2;
-    add("bad-root-two-nodes.svdag", assemble(headerOf(valid), counts, sections), "the root level holds 2 nodes instead of 1");
+    add("bad-root-two-nodes.svdag", assemble(headerOf(valid), counts, sections),
+        "the root level holds 2 nodes instead of 1");
   }
 
   // Child references.
   add("bad-child-ref-out-of-range.svdag",
-      editItem<uint32_t>(valid, 0, 1, [&](uint32_t& r) { r = static_cast<uint32_t>(dag.interior[1].size()); }),
+      editItem<uint32_t>(valid, 0, 1,
+                         [&](uint32_t& r) { r = static_cast<uint32_t>(dag.interior[1].size()); }),
       "is out of range (level 1 has");
-  add("bad-child-ref-huge.svdag", editItem<uint32_t>(valid, 0, 2, [](uint32_t& r) { r = 0xffffffffu; }),
+  add("bad-child-ref-huge.svdag",
+      editItem<uint32_t>(valid, 0, 2, [](uint32_t& r) { r = 0xffffffffu; }),
       "child reference 4294967295 is out of range");
   add("bad-child-ref-mid-node.svdag", editItem<uint32_t>(valid, 0, 1, [](uint32_t& r) { r += 1; }),
       "does not point to the start of a node of level 1");
   add("bad-leaf-ref-out-of-range.svdag",
-      editItem<uint32_t>(valid, leaf - 1, 1, [&](uint32_t& r) { r = static_cast<uint32_t>(dag.leaves.size()); }),
+      editItem<uint32_t>(valid, leaf - 1, 1,
+                         [&](uint32_t& r) { r = static_cast<uint32_t>(dag.leaves.size()); }),
       "leaves)");
 
   // Metadata.
@@ -435,41 +474,49 @@ int main(int argc, char** argv) {
   add("bad-metadata-empty.svdag", withMetadata(""), "metadata is not a JSON object");
   // Valid JSON nested 100 000 deep: copied or printed recursively it overflows
   // a thread's stack (svodag-serve's, once; tests/serve_hostile_dag_test.sh).
-  add("bad-metadata-deep.svdag", withMetadata(R"({"a":)" + std::string(100000, '[') + std::string(100000, ']') + "}"),
+  add("bad-metadata-deep.svdag",
+      withMetadata(R"({"a":)" + std::string(100000, '[') + std::string(100000, ']') + "}"),
       "(metadata): metadata is nested deeper than 64 objects and arrays");
   // Every byte counts: after a NUL, in strings, after the object.
-  add("bad-metadata-nul.svdag", withMetadata(std::string(R"({"tool":"x"})") + '\0' + "junk"), "(metadata): metadata byte 12 is NUL");
-  add("bad-metadata-not-utf8.svdag", withMetadata("{\"tool\":\"\xc0\xaf\"}"), "(metadata): metadata byte 9 is not UTF-8");
+  add("bad-metadata-nul.svdag", withMetadata(std::string(R"({"tool":"x"})") + '\0' + "junk"),
+      "(metadata): metadata byte 12 is NUL");
+  add("bad-metadata-not-utf8.svdag", withMetadata("{\"tool\":\"\xc0\xaf\"}"),
+      "(metadata): metadata byte 9 is not UTF-8");
   add("bad-metadata-two-values.svdag", withMetadata(R"({"tool":"x"}{"tool":"y"})"),
       "(metadata): metadata is not one JSON object: text follows it at byte 12");
 
   int failures = 0;
   std::vector<std::string> lines;  // of EXPECTED.tsv, for the files written
   for (const Variant& v : variants) {
-    if (v.name.find_first_of("\t\n") != std::string::npos || v.expect.find_first_of("\t\n") != std::string::npos) {
-      std::cerr << "make_corpus: " << v.name << ": a tab or newline in the name or the expected fragment\n";
+    if (v.name.find_first_of("\t\n") != std::string::npos ||
+        v.expect.find_first_of("\t\n") != std::string::npos) {
+      std::cerr << "make_corpus: " << v.name
+                << ": a tab or newline in the name or the expected fragment\n";
       return 1;
     }
     const std::string message = parseMessage(v.bytes, v.name);
-    const bool ok = v.expect.empty() ? message.empty()
-                                     : !message.empty() && message.find(v.expect) != std::string::npos &&
-                                           message.rfind(v.name + ": ", 0) == 0;
+    const bool ok = v.expect.empty()
+                        ? message.empty()
+                        : !message.empty() && message.find(v.expect) != std::string::npos &&
+                              message.rfind(v.name + ": ", 0) == 0;
     if (!ok) {
       std::cerr << "make_corpus: " << v.name << ": expected "
-                << (v.expect.empty() ? "acceptance" : "a message containing \"" + v.expect + "\"") << ", got "
-                << (message.empty() ? "acceptance" : "\"" + message + "\"") << "\n";
+                << (v.expect.empty() ? "acceptance" : "a message containing \"" + v.expect + "\"")
+                << ", got " << (message.empty() ? "acceptance" : "\"" + message + "\"") << "\n";
       ++failures;
       continue;
     }
     writeFile((dir / v.name).string(), v.bytes);
     lines.push_back(v.name + "\t" + v.expect);
-    std::cout << v.name << " (" << v.bytes.size() << " bytes): " << (message.empty() ? "accepted" : message) << "\n";
+    std::cout << v.name << " (" << v.bytes.size()
+              << " bytes): " << (message.empty() ? "accepted" : message) << "\n";
   }
   // What each file must be rejected with, for check_corpus: one line per file
   // written, "NAME<TAB>FRAGMENT", the fragment empty for a valid file.
   std::sort(lines.begin(), lines.end());
   std::string manifest =
-      "# The message fragment the reader must report for each file (empty: the file must be accepted).\n"
+      "# The message fragment the reader must report for each file (empty: the file must be "
+      "accepted).\n"
       "# Written by tests/fuzz/make_corpus.cpp, read by tests/fuzz/check_corpus.cpp.\n";
   for (const std::string& line : lines) manifest += line + "\n";
   writeFile((dir / kExpectedFile).string(), Bytes(manifest.begin(), manifest.end()));
@@ -478,7 +525,7 @@ int main(int argc, char** argv) {
     std::cerr << "make_corpus: " << failures << " variant(s) did not fail the intended check\n";
     return 1;
   }
-  std::cout << "make_corpus: wrote " << variants.size() << " files and " << kExpectedFile << " to " << dir.string()
-            << "\n";
+  std::cout << "make_corpus: wrote " << variants.size() << " files and " << kExpectedFile << " to "
+            << dir.string() << "\n";
   return 0;
 }

@@ -57,7 +57,8 @@ struct fixed_size_point {
     return *this;                                                 \
   }
   SL_OP(+)
-  SL_OP(-) SL_OP(*) SL_OP(/)
+  SL_OP(-)
+  SL_OP(*) SL_OP(/)
 #undef SL_OP
       fixed_size_point
       operator-() const {
