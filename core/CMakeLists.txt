@@ -5,6 +5,7 @@ add_library(svodag_core
   octree_index.cpp
   reduce.cpp
   svo.cpp
+  symmetry.cpp
   voxel_set.cpp
 )
 add_library(svodag::core ALIAS svodag_core)

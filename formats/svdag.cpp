@@ -16,6 +16,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
 
@@ -191,10 +192,11 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   }
   // The version comes before the checksum: a later version may lay out its
   // header differently, and "unknown version" is the useful message then.
-  if (header.version != kVersion)
+  if (header.version != kVersion && header.version != kVersionCompact)
     fail(name, "header",
-         "unknown version " + std::to_string(header.version) + " (this reader knows version " +
-             std::to_string(kVersion) + ")");
+         "unknown version " + std::to_string(header.version) + " (this reader knows versions " +
+             std::to_string(kVersion) + " and " + std::to_string(kVersionCompact) + ")");
+  const bool compactLevels = header.version == kVersionCompact;
   if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
     fail(name, "header", "checksum mismatch: the header is corrupt");
   if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
@@ -228,9 +230,11 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   for (uint32_t i = 0; i < header.sectionCount; ++i) {
     const SectionEntry& e = table[i];
     const std::string where = sectionName(i, depth);
-    const uint32_t expectedKind = i + 1 < levelCount    ? kInteriorLevel
-                                  : i + 1 == levelCount ? kLeafLevel
-                                                        : kMetadata;
+    uint32_t expectedKind = i + 1 < levelCount    ? kInteriorLevel
+                            : i + 1 == levelCount ? kLeafLevel
+                                                  : kMetadata;
+    if (compactLevels && expectedKind != kMetadata)
+      expectedKind = expectedKind == kInteriorLevel ? kCompactInteriorLevel : kCompactLeafLevel;
     if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
       fail(name, where,
            "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) + " where kind " +
@@ -254,7 +258,9 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
                " bytes starts at byte " + std::to_string(e.offset) + " of a " +
                std::to_string(bytes.size()) + "-byte file");
     if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
-    const uint64_t unit = expectedKind == kInteriorLevel ? 4 : expectedKind == kLeafLevel ? 8 : 1;
+    const uint64_t unit = expectedKind == kInteriorLevel                                    ? 4
+                          : expectedKind == kLeafLevel || expectedKind == kCompactLeafLevel ? 8
+                                                                                            : 1;
     if (expectedKind == kMetadata && e.itemCount != e.length)
       fail(name, where,
            "item count " + std::to_string(e.itemCount) + " differs from the length " +
@@ -276,74 +282,83 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     fail(name, "end of file",
          std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
 
-  // Structure of every level: node headers, node counts, then the references.
   out.dag.depth = depth;
-  std::vector<NodeStarts> starts(levelCount - 1);
-  for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-    const std::string where = sectionName(l, depth);
-    std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[l].data()),
-                                    sections[l].size() / 4);
-    starts[l].assign((words.size() + 63) / 64, 0);
-    uint64_t nodes = 0;
-    for (size_t at = 0; at < words.size(); ++nodes) {
-      if (words[at] >> 8 != 0)
-        fail(name, where,
-             "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                 "): reserved header bits are set");
-      const uint32_t mask = childMaskOf(words[at]);
-      if (mask == 0)
-        fail(
-            name, where,
-            "node " + std::to_string(nodes) + " (word " + std::to_string(at) + ") has no children");
-      const size_t length = 1 + std::popcount(mask);
-      if (length > words.size() - at)
-        fail(name, where,
-             "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                 ") runs past the end of the level");
-      starts[l][at >> 6] |= uint64_t{1} << (at & 63);
-      at += length;
-    }
-    if (nodes != table[l].itemCount)
-      fail(name, where,
-           "holds " + std::to_string(nodes) + " nodes, the section table says " +
-               std::to_string(table[l].itemCount));
-    if (l == 0 && nodes != 1)
-      fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
-    out.dag.interior.push_back(words);
-  }
-  {
-    const uint32_t l = levelCount - 1;
-    const std::string where = sectionName(l, depth);
-    out.dag.leaves = std::span<const uint64_t>(
-        reinterpret_cast<const uint64_t*>(sections[l].data()), sections[l].size() / 8);
-    if (out.dag.leaves.size() != table[l].itemCount)
-      fail(name, where,
-           "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
-               std::to_string(table[l].itemCount));
-    for (size_t i = 0; i < out.dag.leaves.size(); ++i)
-      if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
-  }
-  for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-    const std::string where = sectionName(l, depth);
-    const bool childIsLeaf = l + 2 == levelCount;
-    const uint64_t childSize = childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
-    auto words = out.dag.interior[l];
-    uint64_t node = 0;
-    for (size_t at = 0; at < words.size(); ++node) {
-      const int children = std::popcount(childMaskOf(words[at]));
-      for (int c = 0; c < children; ++c) {
-        const uint32_t ref = words[at + 1 + c];
-        if (ref >= childSize)
+  if (compactLevels) {
+    std::vector<std::span<const uint8_t>> levels(sections.begin(), sections.begin() + levelCount);
+    std::vector<uint64_t> nodes;
+    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[l].itemCount);
+    out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
+    out.dag = out.decoded->view();
+  } else {
+    // Structure of every level: node headers, node counts, then the references.
+    std::vector<NodeStarts> starts(levelCount - 1);
+    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
+      const std::string where = sectionName(l, depth);
+      std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[l].data()),
+                                      sections[l].size() / 4);
+      starts[l].assign((words.size() + 63) / 64, 0);
+      uint64_t nodes = 0;
+      for (size_t at = 0; at < words.size(); ++nodes) {
+        if (words[at] >> 8 != 0)
           fail(name, where,
-               "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                   " is out of range (level " + std::to_string(l + 1) + " has " +
-                   std::to_string(childSize) + (childIsLeaf ? " leaves)" : " words)"));
-        if (!childIsLeaf && !isNodeStart(starts[l + 1], ref))
+               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
+                   "): reserved header bits are set");
+        const uint32_t mask = childMaskOf(words[at]);
+        if (mask == 0)
           fail(name, where,
-               "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                   " does not point to the start of a node of level " + std::to_string(l + 1));
+               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
+                   ") has no children");
+        const size_t length = 1 + std::popcount(mask);
+        if (length > words.size() - at)
+          fail(name, where,
+               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
+                   ") runs past the end of the level");
+        starts[l][at >> 6] |= uint64_t{1} << (at & 63);
+        at += length;
       }
-      at += 1 + children;
+      if (nodes != table[l].itemCount)
+        fail(name, where,
+             "holds " + std::to_string(nodes) + " nodes, the section table says " +
+                 std::to_string(table[l].itemCount));
+      if (l == 0 && nodes != 1)
+        fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
+      out.dag.interior.push_back(words);
+    }
+    {
+      const uint32_t l = levelCount - 1;
+      const std::string where = sectionName(l, depth);
+      out.dag.leaves = std::span<const uint64_t>(
+          reinterpret_cast<const uint64_t*>(sections[l].data()), sections[l].size() / 8);
+      if (out.dag.leaves.size() != table[l].itemCount)
+        fail(name, where,
+             "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
+                 std::to_string(table[l].itemCount));
+      for (size_t i = 0; i < out.dag.leaves.size(); ++i)
+        if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
+    }
+    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
+      const std::string where = sectionName(l, depth);
+      const bool childIsLeaf = l + 2 == levelCount;
+      const uint64_t childSize =
+          childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
+      auto words = out.dag.interior[l];
+      uint64_t node = 0;
+      for (size_t at = 0; at < words.size(); ++node) {
+        const int children = std::popcount(childMaskOf(words[at]));
+        for (int c = 0; c < children; ++c) {
+          const uint32_t ref = words[at + 1 + c];
+          if (ref >= childSize)
+            fail(name, where,
+                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
+                     " is out of range (level " + std::to_string(l + 1) + " has " +
+                     std::to_string(childSize) + (childIsLeaf ? " leaves)" : " words)"));
+          if (!childIsLeaf && !isNodeStart(starts[l + 1], ref))
+            fail(name, where,
+                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
+                     " does not point to the start of a node of level " + std::to_string(l + 1));
+        }
+        at += 1 + children;
+      }
     }
   }
   out.voxelCount = countTree(out.dag).voxels;
@@ -441,7 +456,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
 
   FileHeader header{};
   std::memcpy(header.magic, kMagic, sizeof kMagic);
-  header.version = kVersion;
+  header.version = write.symmetryGroup ? kVersionCompact : kVersion;
   header.depth = static_cast<uint32_t>(depth);
   header.sectionCount = static_cast<uint32_t>(levels.size() + 1);
   for (int a = 0; a < 3; ++a) header.origin[a] = transform.origin[a];
@@ -455,6 +470,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     const bool isLeaf = i + 1 == levels.size();
     offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
     table[i].kind = isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel;
+    if (write.symmetryGroup && !isMeta)
+      table[i].kind = isLeaf ? kCompactLeafLevel : kCompactInteriorLevel;
     table[i].level = isMeta ? 0 : static_cast<uint32_t>(i);
     table[i].offset = offset;
     if (isMeta) {
@@ -472,7 +489,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
         throw Error(ErrorKind::Io, levels[i].file + ": cannot read its size: " + error.message());
       table[i].itemCount = levels[i].nodes;
     }
-    if (!isMeta && table[i].length % (isLeaf ? 8 : 4) != 0)
+    if (!isMeta && table[i].length % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
       throw Error(ErrorKind::Internal,
                   path + ": level " + std::to_string(i) + " is not a whole number of words");
     offset += table[i].length;

@@ -4,8 +4,11 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/cpu_features_test.cpp
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/parallel_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/symmetry_test.cpp
   ${PROJECT_SOURCE_DIR}/core/reduce_test.cpp
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
@@ -115,3 +118,5 @@ add_test(NAME serve_viewer
 set_tests_properties(serve_viewer PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME format_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
+add_test(NAME compact_cli
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
