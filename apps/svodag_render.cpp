@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "formats/svdag.h"
+#include "render/compact_trace.h"
 #include "render/image_file.h"
 #include "render/render.h"
 #include "render/trace.h"
@@ -38,8 +39,10 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   }
   if (threads > 0) scene.threads = threads;
   refuseToReplace(out, force);
-  const SvdagFile file = SvdagFile::open(scene.dag);
-  const auto tracer = makeDagTracer(file.contents().dag, layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
+  // The tracing layout is copied from the plain DAG; in place, compact levels are not expanded.
+  const SvdagFile file = SvdagFile::open(scene.dag, layout == "tracing");
+  // A compact (version 2) file is traced in place too, not expanded.
+  const auto tracer = makeFileTracer(file.contents(), layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
@@ -78,7 +81,7 @@ void addPreviewCommand(CLI::App& app, PreviewCommand& c) {
 }
 
 int runPreview(const PreviewCommand& c) {
-  const SvdagFile file = SvdagFile::openDescriptor(c.fd, c.name);
+  const SvdagFile file = SvdagFile::openDescriptor(c.fd, c.name, false);
   // Changed in place since the catalogue validated it: its picture must not
   // be cached under the checksum of the bytes it replaced.
   if (hex64(file.contents().headerChecksum) != c.checksum) {
@@ -86,7 +89,7 @@ int runPreview(const PreviewCommand& c) {
     return service::kPreviewChangedExit;
   }
   crashPoint("preview-traced");  // tests change or kill the renderer here, between validation and trace
-  const auto tracer = makeDagTracer(file.contents().dag);
+  const auto tracer = makeFileTracer(file.contents());
   Scene scene;
   scene.width = c.width, scene.height = c.height;
   scene.camera.azimuthDegrees = c.azimuth, scene.camera.elevationDegrees = c.elevation;

@@ -5,7 +5,9 @@
 // above references them, most first, so the most used nodes get the
 // shortest references; a reference is 1 to 64 bits, one of three widths the
 // level declares, and carries the child's transform.
+#include <array>
 #include <cstdint>
+#include <cstring>
 #include <span>
 #include <string>
 #include <vector>
@@ -26,6 +28,76 @@ struct CompactLevels {
   std::vector<std::vector<uint8_t>> levels;
   std::vector<uint64_t> nodes;  // per level
   uint64_t bytes() const;
+};
+
+// One compact interior level read in place (section 14), for a tracer: a
+// node is named by its byte offset after the prefix. Reads past the end of
+// the bytes give zero bits (a mapped file rewritten under the reader must
+// give a wrong picture, never a fault); the bytes are validated first.
+class CompactLevelView {
+ public:
+  CompactLevelView() = default;
+  explicit CompactLevelView(std::span<const uint8_t> level)
+      : base_(level.data() + compact::kLevelPrefixBytes),
+        size_(level.size() - compact::kLevelPrefixBytes),
+        group_(level[3]),
+        rootTransform_(level[4]) {
+    const std::array<uint8_t, 4> width = {0, level[0], level[1], level[2]};
+    for (int b = 0; b < 256; ++b)
+      for (int o = 0; o < 4; ++o) widthsOf_[b] = uint16_t(widthsOf_[b] + width[b >> (2 * o) & 3]);
+    for (int code = 1; code < 4; ++code) {
+      width_[code] = width[code];
+      valueMask_[code] = width[code] == 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
+    }
+  }
+  uint64_t size() const { return size_; }  // bytes of nodes
+  int group() const { return group_; }
+  int rootTransform() const { return rootTransform_; }
+
+  // The node's 16-bit header: two bits of code per octant.
+  uint32_t header(uint64_t node) const {
+    if (node + 2 > size_) return 0;
+    return uint32_t(base_[node]) | uint32_t(base_[node + 1]) << 8;
+  }
+  // The octants with a child.
+  static uint32_t childMask(uint32_t header) {
+    return kOctantsOfByte[header & 0xff] | uint32_t(kOctantsOfByte[header >> 8 & 0xff]) << 4;
+  }
+  // Octant `octant`'s reference (position << B | transform), for a set octant.
+  uint64_t reference(uint64_t node, uint32_t header, int octant) const {
+    const uint32_t before = header & ((1u << (2 * octant)) - 1);
+    const uint64_t bit = 8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8];
+    const int code = int(header >> (2 * octant) & 3);
+    const uint64_t at = bit / 8, shift = bit % 8;
+    uint64_t value = 0;
+    if (at + 9 <= size_) {
+      std::memcpy(&value, base_ + at, 8);
+      value >>= shift;
+      if (shift + width_[code] > 64) value |= uint64_t(base_[at + 8]) << (64 - shift);
+    } else {
+      for (uint64_t i = 0; i < 9 && at + i < size_; ++i) {
+        const int64_t to = int64_t(8 * i) - int64_t(shift);  // where the byte's bit 0 lands
+        if (to < 0) value |= uint64_t(base_[at + i]) >> -to;
+        else if (to < 64) value |= uint64_t(base_[at + i]) << to;
+      }
+    }
+    return value & valueMask_[code];
+  }
+
+ private:
+  // The 4 octants of a header byte that hold a child.
+  static constexpr std::array<uint8_t, 256> kOctantsOfByte = [] {
+    std::array<uint8_t, 256> table{};
+    for (int b = 0; b < 256; ++b)
+      for (int o = 0; o < 4; ++o) table[b] |= uint8_t((b >> (2 * o) & 3) != 0) << o;
+    return table;
+  }();
+  const uint8_t* base_ = nullptr;
+  uint64_t size_ = 0;
+  int group_ = 0, rootTransform_ = 0;
+  std::array<uint16_t, 256> widthsOf_{};  // bits of the references of a header byte's 4 codes
+  std::array<uint8_t, 4> width_{};
+  std::array<uint64_t, 4> valueMask_{};
 };
 
 // Deterministic: the same SymDag gives the same bytes.

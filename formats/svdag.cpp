@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <memory>
 #include <vector>
@@ -155,7 +156,23 @@ std::string metadataFault(std::string_view text) {
   return shape.fault;
 }
 
-SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name) {
+namespace {
+// The voxels a valid reduced DAG holds: a transform moves voxels, never adds any.
+uint64_t voxelsOf(const SymDag& dag) {
+  std::vector<uint64_t> below;
+  for (uint64_t mask : dag.leaves) below.push_back(uint64_t(std::popcount(mask)));
+  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
+    const SymLevel& level = dag.interior[size_t(l)];
+    std::vector<uint64_t> here(level.nodeCount(), 0);
+    for (uint64_t i = 0; i < level.nodeCount(); ++i)
+      for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c) here[i] += below[level.children[c].node];
+    below = std::move(here);
+  }
+  return below.empty() ? 0 : below[0];
+}
+}  // namespace
+
+SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name, bool expandCompact) {
   // Sections are read in place as u32 and u64 arrays.
   if (reinterpret_cast<uintptr_t>(bytes.data()) % kSectionAlignment != 0)
     throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
@@ -237,12 +254,20 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     fail(name, "end of file", std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
 
   out.dag.depth = depth;
+  std::optional<uint64_t> compactVoxels;  // counted on the reduced DAG when it is not expanded
   if (compactLevels) {
     std::vector<std::span<const uint8_t>> levels(sections.begin(), sections.begin() + levelCount);
     std::vector<uint64_t> nodes;
     for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[l].itemCount);
-    out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
-    out.dag = out.decoded->view();
+    if (expandCompact) {
+      out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
+      out.dag = out.decoded->view();
+    } else {
+      const SymDag reduced = parseCompact(depth, levels, nodes, name);
+      out.symmetryGroup = groupSize(reduced.group);
+      compactVoxels = voxelsOf(reduced);
+    }
+    out.compactLevels = levels;
   } else {
   // Structure of every level: node headers, node counts, then the references.
   std::vector<NodeStarts> starts(levelCount - 1);
@@ -299,7 +324,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     }
   }
   }
-  out.voxelCount = countTree(out.dag).voxels;
+  out.voxelCount = compactVoxels ? *compactVoxels : countTree(out.dag).voxels;
   if (out.voxelCount != header.voxelCount)
     fail(name, "header", "voxel count " + std::to_string(header.voxelCount) + " differs from the " +
                              std::to_string(out.voxelCount) + " voxels the levels hold");
@@ -313,17 +338,17 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   return out;
 }
 
-SvdagFile SvdagFile::open(const std::string& path) {
+SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
   struct stat st{};
   const int fd = openRegularFile(path, st);  // a FIFO or a device is refused, not waited on
   struct Closer {
     int fd;
     ~Closer() { ::close(fd); }
   } closer{fd};
-  return openDescriptor(fd, path);
+  return openDescriptor(fd, path, expandCompact);
 }
 
-SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name) {
+SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name, bool expandCompact) {
   SvdagFile file;
   file.path_ = name;
   struct stat st{};
@@ -331,7 +356,7 @@ SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name) {
   const size_t size = static_cast<size_t>(st.st_size);
   file.mapping_ = FileMapping(fd, size, name);
   try {
-    file.contents_ = parseSvdag(file.bytes(), name);
+    file.contents_ = parseSvdag(file.bytes(), name, expandCompact);
   } catch (const Error&) {
     file.throwIfChanged();  // zero pages where the file was cut short: its change is the fault
     throw;

@@ -32,6 +32,9 @@ struct SvdagContents {
   // voxels. 0 and empty for a version-1 file, whose `dag` views the bytes.
   int symmetryGroup = 0;
   std::shared_ptr<const Dag> decoded;
+  // A version-2 file's compact level sections, root first, leaves last
+  // (validated): what render/compact_trace.h traces in place. Empty for version 1.
+  std::vector<std::span<const uint8_t>> compactLevels;
 };
 
 // Empty when `text` may be a .svdag's metadata (docs/format.md, section 6):
@@ -41,16 +44,20 @@ struct SvdagContents {
 std::string metadataFault(std::string_view text);
 
 // Validates `bytes` as a .svdag file; `name` is used in error messages.
-SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name);
+// A version-2 file's compact levels are validated either way; with
+// `expandCompact` false they are not expanded to the plain DAG: `dag` then
+// has the depth alone, and only `compactLevels` hold the voxels (what a
+// tracer in place needs, render/compact_trace.h).
+SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name, bool expandCompact = true);
 
 // An open, validated file; the views in contents() live as long as it does.
 class SvdagFile {
  public:
-  static SvdagFile open(const std::string& path);
+  static SvdagFile open(const std::string& path, bool expandCompact = true);
   // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
   // bytes validated are those of the inode the caller opened, whatever
   // happens to its path; `name` names it in errors.
-  static SvdagFile openDescriptor(int fd, const std::string& name);
+  static SvdagFile openDescriptor(int fd, const std::string& name, bool expandCompact = true);
   SvdagFile(SvdagFile&&) noexcept;
   SvdagFile& operator=(SvdagFile&&) noexcept;
   ~SvdagFile();

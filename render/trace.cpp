@@ -12,6 +12,8 @@
 #include <sys/mman.h>
 
 #include "core/error.h"
+#include "render/compact_trace.h"
+#include "render/compact_tree.h"
 #include "render/slab.h"
 #include "render/traverse.h"
 #include "render/traverse_wide.h"
@@ -482,6 +484,20 @@ std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout, int 
     return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes, nullptr, interleave);
   }
   return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag), nullptr, interleave);
+}
+
+std::unique_ptr<Tracer> makeCompactTracer(int depth, const std::vector<std::span<const uint8_t>>& levels, int interleave) {
+  uint64_t bytes = 0;
+  for (auto level : levels) bytes += level.size();
+  return std::make_unique<TreeTracer<detail::CompactTree>>(detail::CompactTree(depth, levels), bytes, nullptr, interleave);
+}
+
+std::unique_ptr<Tracer> makeFileTracer(const SvdagContents& contents, DagLayout layout) {
+  if (layout == DagLayout::InPlace && !contents.compactLevels.empty())
+    return makeCompactTracer(contents.dag.depth, contents.compactLevels);
+  if (contents.dag.interior.empty())
+    throw Error(ErrorKind::Internal, "makeFileTracer: the compact levels were not expanded for the tracing layout");
+  return makeDagTracer(contents.dag, layout);
 }
 
 std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth) {

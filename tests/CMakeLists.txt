@@ -25,6 +25,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
+  ${PROJECT_SOURCE_DIR}/render/compact_trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp

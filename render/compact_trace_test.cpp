@@ -1,0 +1,209 @@
+// The compact levels traced in place give every ray the hit of the plain
+// DAG of the same voxels: distance, voxel, face and steps, on real meshes
+// and random voxel sets, under both groups; and the same pictures.
+#include "render/compact_trace.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <random>
+
+#include "core/symmetry.h"
+#include "formats/compact.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "pipeline/reduce.h"
+#include "render/compact_tree.h"
+#include "render/render.h"
+#include "tests/support/voxel_sets.h"
+
+namespace svodag {
+
+namespace {
+
+constexpr SymmetryGroup kGroups[] = {SymmetryGroup::Reflections, SymmetryGroup::Full};
+
+std::string scratch(const std::string& name) {
+  return (std::filesystem::temp_directory_path() /
+          ("svodag-compact-trace-" + std::to_string(::getpid()) + "-" + name))
+      .string();
+}
+
+Dag copyOf(const DagView& view) {
+  Dag dag;
+  dag.depth = view.depth;
+  for (auto level : view.interior) dag.interior.emplace_back(level.begin(), level.end());
+  dag.leaves.assign(view.leaves.begin(), view.leaves.end());
+  return dag;
+}
+
+// The plain DAG of a mesh voxelized at `depth`.
+Dag meshDag(const std::string& mesh, int depth) {
+  BuildOptions o;
+  o.inputs = {mesh};
+  o.output = scratch("mesh.svdag");
+  o.depth = depth;
+  o.threads = 2;
+  buildInMemory(o);
+  Dag dag = copyOf(SvdagFile::open(o.output).contents().dag);
+  std::filesystem::remove(o.output);
+  return dag;
+}
+
+std::vector<std::span<const uint8_t>> spansOf(const CompactLevels& c) {
+  std::vector<std::span<const uint8_t>> out;
+  for (const auto& level : c.levels) out.emplace_back(level);
+  return out;
+}
+
+struct Ray {
+  std::array<double, 3> origin, direction;
+};
+
+// Random rays from outside and inside the grid, rays along the axes on
+// voxel faces and through voxel centres, and diagonals through corners.
+std::vector<Ray> testRays(int depth, uint64_t seed) {
+  const double n = double(int64_t{1} << depth);
+  std::mt19937_64 random(seed);
+  std::uniform_real_distribution<double> unit(0, 1);
+  std::uniform_int_distribution<int64_t> cell(0, int64_t{1} << depth);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 1500; ++i) {
+    std::array<double, 3> from, to;
+    for (int a = 0; a < 3; ++a) from[a] = -0.5 * n + 2 * n * unit(random), to[a] = n * unit(random);
+    rays.push_back({from, {to[0] - from[0], to[1] - from[1], to[2] - from[2]}});
+  }
+  for (int i = 0; i < 600; ++i) {  // along an axis, either way, on a grid plane or a cell centre
+    const int axis = i % 3, sign = i / 3 % 2 ? 1 : -1;
+    std::array<double, 3> o, d{0, 0, 0};
+    for (int a = 0; a < 3; ++a) o[a] = double(cell(random)) + (i / 6 % 2 ? 0.5 : 0.0);
+    o[axis] = sign > 0 ? -1.0 : n + 1;
+    d[axis] = sign;
+    rays.push_back({o, d});
+  }
+  for (int i = 0; i < 600; ++i) {  // diagonals from voxel corners, every octant of directions
+    std::array<double, 3> o, d;
+    for (int a = 0; a < 3; ++a) {
+      o[a] = double(cell(random));
+      d[a] = (i >> a & 1) ? 1.0 : -1.0;
+    }
+    if (i % 4 == 0) d[i / 4 % 3] *= 2;
+    rays.push_back({o, d});
+  }
+  return rays;
+}
+
+void expectSameHit(const RayHit& plain, const RayHit& compact, const std::string& what) {
+  ASSERT_EQ(plain.hit, compact.hit) << what;
+  EXPECT_EQ(plain.t, compact.t) << what;
+  EXPECT_EQ(plain.voxel, compact.voxel) << what;
+  EXPECT_EQ(plain.cubeSize, compact.cubeSize) << what;
+  EXPECT_EQ(plain.axis, compact.axis) << what;
+  EXPECT_EQ(plain.normalSign, compact.normalSign) << what;
+  EXPECT_EQ(plain.steps, compact.steps) << what;
+}
+
+// Every ray, one at a time and in batches, with a limit and a cone.
+void expectSameTraces(const Dag& dag, const std::string& what) {
+  const auto plain = makeDagTracer(dag.view());
+  const std::vector<Ray> rays = testRays(dag.depth, uint64_t(dag.depth) * 7919 + dag.leaves.size());
+  for (SymmetryGroup g : kGroups) {
+    const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g));
+    const std::string name = what + " group " + std::to_string(groupSize(g));
+    for (int interleave : {1, 4}) {
+      const auto compact = makeCompactTracer(dag.depth, spansOf(levels), interleave);
+      EXPECT_EQ(compact->bytes(), levels.bytes());
+      EXPECT_EQ(compact->bounds().lo, plain->bounds().lo) << name;
+      EXPECT_EQ(compact->bounds().hi, plain->bounds().hi) << name;
+      EXPECT_EQ(compact->occupied().lo, plain->occupied().lo) << name;
+      EXPECT_EQ(compact->occupied().hi, plain->occupied().hi) << name;
+      size_t hits = 0;
+      for (size_t i = 0; i < rays.size(); ++i) {
+        const Ray& r = rays[i];
+        const RayHit hit = compact->trace(r.origin, r.direction);
+        hits += hit.hit;
+        expectSameHit(plain->trace(r.origin, r.direction), hit, name + " ray " + std::to_string(i));
+        const double limit = double(int64_t{1} << dag.depth) * 0.7;
+        expectSameHit(plain->trace(r.origin, r.direction, limit, 0.002),
+                      compact->trace(r.origin, r.direction, limit, 0.002),
+                      name + " cone ray " + std::to_string(i));
+      }
+      EXPECT_GT(hits, rays.size() / 10) << name << ": rays that hit something";
+      // A batch sharing one origin (primary rays from an eye), and the beam bound.
+      const std::array<double, 3> eye = rays[0].origin;
+      std::vector<std::array<double, 3>> directions;
+      for (const Ray& r : rays) directions.push_back(r.direction);
+      std::vector<RayHit> plainHits(rays.size()), compactHits(rays.size());
+      const std::array<std::array<double, 3>, 1> eyes = {eye};
+      plain->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, plainHits);
+      compact->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, compactHits);
+      for (size_t i = 0; i < rays.size(); ++i)
+        expectSameHit(plainHits[i], compactHits[i], name + " batch ray " + std::to_string(i));
+      const double n = double(int64_t{1} << dag.depth);
+      const std::array<std::array<double, 3>, 4> corners = {
+          {{n, n * 0.9, n}, {n * 0.9, n, n}, {n * 0.8, n * 0.9, n}, {n * 0.9, n * 0.8, n}}};
+      const std::array<double, 3> beamEye = {-0.3 * n, -0.2 * n, -0.4 * n};
+      EXPECT_EQ(plain->beamStart(beamEye, corners, 4), compact->beamStart(beamEye, corners, 4))
+          << name;
+    }
+  }
+}
+
+}  // namespace
+
+TEST(CompactTrace, BricksMoveAsTheCoreTransformsThem) {
+  const auto& tables = detail::CompactTransformTables::get();
+  std::mt19937_64 random(3);
+  for (int t = 0; t < 48; ++t)
+    for (int i = 0; i < 50; ++i) {
+      const uint64_t brick = random() & random();
+      EXPECT_EQ(tables.moveBrick(t, brick), transformBrick(t, brick)) << t;
+    }
+}
+
+TEST(CompactTrace, RandomVoxelSetsGiveThePlainDagsHits) {
+  for (int depth : {3, 5, 7, 9})
+    for (uint64_t seed = 1; seed <= 2; ++seed)
+      expectSameTraces(reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed))),
+                       "random depth " + std::to_string(depth) + " seed " + std::to_string(seed));
+}
+
+TEST(CompactTrace, MeshesGiveThePlainDagsHits) {
+  for (int depth : {6, 9})
+    expectSameTraces(meshDag(std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply", depth),
+                     "bunny " + std::to_string(depth));
+  for (const char* mesh : {"armadillo.off", "bunny00.off"}) {
+    const std::string path = std::string("/work/shared/data/") + mesh;
+    if (!std::filesystem::exists(path)) continue;  // a checkout without the shared scans
+    for (int depth : {5, 8})
+      expectSameTraces(meshDag(path, depth), std::string(mesh) + " " + std::to_string(depth));
+  }
+}
+
+// What `svodag render` does with a file of either version: the same picture.
+TEST(CompactTrace, ACompactFileRendersThePlainFilesPicture) {
+  const Dag dag = meshDag(std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply", 8);
+  const WorldTransform transform{{0, 0, 0}, 0.01};
+  const std::string plainPath = scratch("plain.svdag");
+  writeSvdag(plainPath, dag.view(), transform, "{}");
+  const SvdagFile plainFile = SvdagFile::open(plainPath);
+  Scene scene;
+  scene.width = 96, scene.height = 80;
+  scene.effects.shadowSun = Vec3{0.3, 1, 0.2};
+  scene.threads = 2;
+  const Image expected = render(*makeFileTracer(plainFile.contents()), transform, scene);
+  for (SymmetryGroup g : kGroups) {
+    const std::string path = scratch("compact.svdag");
+    writeCompactSvdag(path, dag.view(), g, transform, "{}");
+    const SvdagFile file = SvdagFile::open(path);
+    ASSERT_FALSE(file.contents().compactLevels.empty());
+    const Image image = render(*makeFileTracer(file.contents()), transform, scene);
+    EXPECT_EQ(image.rgb, expected.rgb) << groupSize(g);
+    EXPECT_EQ(image.depth, expected.depth) << groupSize(g);
+    std::filesystem::remove(path);
+  }
+  std::filesystem::remove(plainPath);
+}
+
+}  // namespace svodag

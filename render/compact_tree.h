@@ -1,0 +1,115 @@
+#pragma once
+// The compact levels of a version-2 .svdag as a Tree for the traversal
+// (render/traverse.h), read where they lie (internal to render/).
+//
+// A stored node stands for its image under the transform its reference
+// carries: the walk keeps that transform beside the node's byte offset
+// (it rides on the traversal's stack in the Ref) and maps octants through
+// it instead of mirroring the ray. The node's real child mask is its stored
+// mask moved by the transform; its child in real octant o is the stored
+// child in octant inverse(t)(o), under compose(t, that child's transform).
+// A leaf brick is moved once when it is entered, so the two brick levels
+// are walked exactly as in the plain DAG.
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "core/dag.h"
+#include "core/symmetry.h"
+#include "formats/compact.h"
+#include "render/traverse.h"
+
+namespace svodag::detail {
+
+// The 48 transforms' actions by table: a stored mask of octants moved, the
+// stored octant a real one comes from, composition.
+struct CompactTransformTables {
+  std::array<std::array<uint8_t, 256>, 48> moveMask{};
+  std::array<std::array<uint8_t, 8>, 48> octantTo{}, octantFrom{};
+  std::array<std::array<uint8_t, 48>, 48> compose{};
+  static const CompactTransformTables& get() {
+    static const CompactTransformTables tables = [] {
+      CompactTransformTables t;
+      for (int g = 0; g < 48; ++g) {
+        for (int o = 0; o < 8; ++o) {
+          t.octantTo[g][o] = uint8_t(transformOctant(g, o));
+          t.octantFrom[g][o] = uint8_t(transformOctant(inverseTransform(g), o));
+        }
+        for (int m = 0; m < 256; ++m)
+          for (int o = 0; o < 8; ++o)
+            if (m >> o & 1) t.moveMask[g][m] |= uint8_t(1u << t.octantTo[g][o]);
+        for (int h = 0; h < 48; ++h) t.compose[g][h] = uint8_t(composeTransforms(g, h));
+      }
+      return t;
+    }();
+    return tables;
+  }
+  // transformBrick by bytes: a 4x4x4 brick is 8 groups (bytes) of 2x2x2,
+  // and a cube transform moves the groups and the voxels in each alike.
+  uint64_t moveBrick(int g, uint64_t brick) const {
+    if (g == 0) return brick;
+    uint64_t out = 0;
+    for (int o = 0; o < 8; ++o)
+      out |= uint64_t(moveMask[g][brick >> (8 * o) & 0xff]) << (8 * octantTo[g][o]);
+    return out;
+  }
+};
+
+class CompactTree {
+ public:
+  // Interior levels: byte offset << 6 | transform; the brick levels: the
+  // brick moved into place, then its byte (as the plain DAG's tree).
+  using Ref = uint64_t;
+  static constexpr int kTransformShift = 6;
+
+  // `levels`: the file's level sections, root first, leaves last (validated).
+  CompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels)
+      : depth_(depth), tables_(&CompactTransformTables::get()) {
+    for (size_t l = 0; l + 1 < levels.size(); ++l) levels_[l] = CompactLevelView(levels[l]);
+    empty_ = levels.size() < 2;
+    if (empty_) return;
+    transformBits_ = transformBits(SymmetryGroup(levels_[0].group()));
+    leaves_ = reinterpret_cast<const uint64_t*>(levels.back().data());
+    leafCount_ = levels.back().size() / 8;
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const {
+    return uint64_t(levels_[0].rootTransform() < 48 ? levels_[0].rootTransform() : 0);
+  }
+  uint32_t mask(int level, Ref node) const {
+    if (level == depth_ - 1) return uint32_t(node);
+    if (level == depth_ - 2) return nonZeroBytes(node);
+    const CompactLevelView& view = levels_[size_t(level)];
+    return tables_
+        ->moveMask[node & 63][CompactLevelView::childMask(view.header(node >> kTransformShift))];
+  }
+  Ref child(int level, Ref node, uint32_t, int octant) const {
+    if (level >= depth_ - 2) return node >> (8 * octant) & 0xff;
+    const CompactLevelView& view = levels_[size_t(level)];
+    const uint64_t at = node >> kTransformShift;
+    const int t = int(node & 63);
+    const uint64_t value = view.reference(at, view.header(at), tables_->octantFrom[t][octant]);
+    const uint64_t stored = value & ((uint64_t{1} << transformBits_) - 1);
+    const int transform = tables_->compose[t][stored < 48 ? stored : 0];
+    const uint64_t position = value >> transformBits_;
+    if (level + 1 < depth_ - 2) {
+      // Within the level below: out of it (a file rewritten under the walk) reads its first node.
+      return (position < levels_[size_t(level) + 1].size() ? position : 0) << kTransformShift |
+             uint64_t(transform);
+    }
+    return tables_->moveBrick(transform, leaves_[position < leafCount_ ? position : 0]);
+  }
+
+ private:
+  int depth_;
+  bool empty_ = true;
+  int transformBits_ = 3;
+  const CompactTransformTables* tables_;
+  std::array<CompactLevelView, kMaxDepth> levels_{};
+  const uint64_t* leaves_ = nullptr;
+  uint64_t leafCount_ = 0;
+};
+
+}  // namespace svodag::detail
