@@ -14,3 +14,7 @@ target_link_libraries(trace_bench PRIVATE svodag::image svodag::render svodag::p
 # The compact encoding against SymVox: bench/compact/run.sh.
 add_executable(compact_bench compact/compact_bench.cpp)
 target_link_libraries(compact_bench PRIVATE svodag::formats nlohmann_json::nlohmann_json)
+
+# The compact encodings traced in place against the plain DAG: docs/compact.md.
+add_executable(compact_trace_bench compact/compact_trace_bench.cpp)
+target_link_libraries(compact_trace_bench PRIVATE svodag::render svodag::pipeline svodag::formats Threads::Threads)

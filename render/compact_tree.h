@@ -24,10 +24,29 @@ namespace svodag::detail {
 
 // The 48 transforms' actions by table: a stored mask of octants moved, the
 // stored octant a real one comes from, composition.
+// A reflection of a 4x4x4 brick by swaps of bit blocks: mirroring axis a
+// flips the voxel's coordinate bits a and a + 3 of its bit index (Morton
+// order), and flipping index bit k swaps blocks of 2^k bits.
+inline uint64_t reflectBrick(int reflections, uint64_t brick) {
+  constexpr uint64_t kLow[6] = {0x5555555555555555ull, 0x3333333333333333ull,
+                                0x0f0f0f0f0f0f0f0full, 0x00ff00ff00ff00ffull,
+                                0x0000ffff0000ffffull, 0x00000000ffffffffull};
+  for (int a = 0; a < 3; ++a)
+    if (reflections >> a & 1)
+      for (int k : {a, a + 3}) {
+        const int s = 1 << k;
+        brick = (brick & kLow[k]) << s | (brick >> s & kLow[k]);
+      }
+  return brick;
+}
+
 struct CompactTransformTables {
   std::array<std::array<uint8_t, 256>, 48> moveMask{};
   std::array<std::array<uint8_t, 8>, 48> octantTo{}, octantFrom{};
   std::array<std::array<uint8_t, 48>, 48> compose{};
+  // A node header's low and high byte (4 octants' codes each) to the real
+  // octants that hold a child: the child mask, moved, in one step.
+  std::array<std::array<std::array<uint8_t, 256>, 2>, 48> moveHeaderByte{};
   static const CompactTransformTables& get() {
     static const CompactTransformTables tables = [] {
       CompactTransformTables t;
@@ -40,6 +59,10 @@ struct CompactTransformTables {
           for (int o = 0; o < 8; ++o)
             if (m >> o & 1) t.moveMask[g][m] |= uint8_t(1u << t.octantTo[g][o]);
         for (int h = 0; h < 48; ++h) t.compose[g][h] = uint8_t(composeTransforms(g, h));
+        for (int half = 0; half < 2; ++half)
+          for (int b = 0; b < 256; ++b)
+            t.moveHeaderByte[g][half][b] =
+                t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
       }
       return t;
     }();
@@ -49,6 +72,7 @@ struct CompactTransformTables {
   // and a cube transform moves the groups and the voxels in each alike.
   uint64_t moveBrick(int g, uint64_t brick) const {
     if (g == 0) return brick;
+    if (g < 8) return reflectBrick(g, brick);
     uint64_t out = 0;
     for (int o = 0; o < 8; ++o)
       out |= uint64_t(moveMask[g][brick >> (8 * o) & 0xff]) << (8 * octantTo[g][o]);
@@ -78,14 +102,15 @@ class CompactTree {
   Ref root() const {
     return uint64_t(levels_[0].rootTransform() < 48 ? levels_[0].rootTransform() : 0);
   }
-  uint32_t mask(int level, Ref node) const {
+  [[gnu::always_inline]] uint32_t mask(int level, Ref node) const {
     if (level == depth_ - 1) return uint32_t(node);
     if (level == depth_ - 2) return nonZeroBytes(node);
     const CompactLevelView& view = levels_[size_t(level)];
-    return tables_
-        ->moveMask[node & 63][CompactLevelView::childMask(view.header(node >> kTransformShift))];
+    const uint32_t header = view.header(node >> kTransformShift);
+    const auto& move = tables_->moveHeaderByte[node & 63];
+    return move[0][header & 0xff] | move[1][header >> 8];
   }
-  Ref child(int level, Ref node, uint32_t, int octant) const {
+  [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t, int octant) const {
     if (level >= depth_ - 2) return node >> (8 * octant) & 0xff;
     const CompactLevelView& view = levels_[size_t(level)];
     const uint64_t at = node >> kTransformShift;
