@@ -31,12 +31,12 @@ inline uint64_t reflectBrick(int reflections, uint64_t brick) {
   constexpr uint64_t kLow[6] = {0x5555555555555555ull, 0x3333333333333333ull,
                                 0x0f0f0f0f0f0f0f0full, 0x00ff00ff00ff00ffull,
                                 0x0000ffff0000ffffull, 0x00000000ffffffffull};
-  for (int a = 0; a < 3; ++a)
-    if (reflections >> a & 1)
-      for (int k : {a, a + 3}) {
-        const int s = 1 << k;
-        brick = (brick & kLow[k]) << s | (brick >> s & kLow[k]);
-      }
+  // Selected, not branched on: the transforms along rays are unpredictable.
+  for (int k = 0; k < 6; ++k) {
+    const uint64_t swapped = (brick & kLow[k]) << (1 << k) | (brick >> (1 << k) & kLow[k]);
+    const uint64_t take = uint64_t{0} - uint64_t(reflections >> (k % 3) & 1);
+    brick = (swapped & take) | (brick & ~take);
+  }
   return brick;
 }
 
@@ -71,7 +71,6 @@ struct CompactTransformTables {
   // transformBrick by bytes: a 4x4x4 brick is 8 groups (bytes) of 2x2x2,
   // and a cube transform moves the groups and the voxels in each alike.
   uint64_t moveBrick(int g, uint64_t brick) const {
-    if (g == 0) return brick;
     if (g < 8) return reflectBrick(g, brick);
     uint64_t out = 0;
     for (int o = 0; o < 8; ++o)
