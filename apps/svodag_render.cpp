@@ -43,6 +43,9 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   const SvdagFile file = SvdagFile::open(scene.dag, layout == "tracing");
   // A compact (version 2) file is traced in place too, not expanded.
   const auto tracer = makeFileTracer(file.contents(), layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
+  if (file.contents().symmetryGroup != 0 && layout != "tracing")
+    std::fprintf(stderr, "%s: compact levels (%d transforms) traced in place, %llu bytes\n", scene.dag.c_str(),
+                 file.contents().symmetryGroup, static_cast<unsigned long long>(tracer->bytes()));
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void

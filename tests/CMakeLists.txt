@@ -83,3 +83,5 @@ set_tests_properties(slurm_array_build PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90
 add_subdirectory(fuzz)
 add_test(NAME compact_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME compact_render
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_render_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
