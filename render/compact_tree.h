@@ -64,18 +64,65 @@ struct CompactTransformTables {
             t.moveHeaderByte[g][half][b] =
                 t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
       }
+      t.findPermutationSwaps();
       return t;
     }();
     return tables;
   }
-  // transformBrick by bytes: a 4x4x4 brick is 8 groups (bytes) of 2x2x2,
-  // and a cube transform moves the groups and the voxels in each alike.
+  // transformBrick by swaps of bits: the axis permutation (as found at
+  // construction), then the reflections.
   uint64_t moveBrick(int g, uint64_t brick) const {
-    if (g < 8) return reflectBrick(g, brick);
-    uint64_t out = 0;
-    for (int o = 0; o < 8; ++o)
-      out |= uint64_t(moveMask[g][brick >> (8 * o) & 0xff]) << (8 * octantTo[g][o]);
+    for (const DeltaSwap& swap : permutationSwaps[size_t(g >> 3)]) {
+      const uint64_t t = ((brick >> swap.shift) ^ brick) & swap.lower;
+      brick ^= t ^ (t << swap.shift);
+    }
+    return reflectBrick(g & 7, brick);
+  }
+  // Swaps the bits at `lower` with those `shift` above them (none: lower 0).
+  struct DeltaSwap {
+    uint64_t lower = 0;
+    int shift = 0;
+  };
+  // Per axis permutation: swapping two axes swaps two pairs of bits of the
+  // bit index (coordinate bits a and a + 3); two axis swaps make any
+  // permutation, so four delta swaps.
+  std::array<std::array<DeltaSwap, 4>, 6> permutationSwaps{};
+  static std::array<DeltaSwap, 2> swapAxes(int a, int b) {
+    std::array<DeltaSwap, 2> out{};
+    for (int k = 0; k < 2; ++k) {
+      const int i = a + 3 * k, j = b + 3 * k;  // index bits, i < j
+      for (int p = 0; p < 64; ++p)
+        if ((p >> i & 1) && !(p >> j & 1)) out[size_t(k)].lower |= uint64_t{1} << p;
+      out[size_t(k)].shift = (1 << j) - (1 << i);
+    }
     return out;
+  }
+  // The sequence of at most two axis swaps that moves every voxel as
+  // transformBrick(8 * p) does.
+  void findPermutationSwaps() {
+    const std::array<std::array<int, 2>, 4> choices = {
+        {{0, 0}, {0, 1}, {0, 2}, {1, 2}}};  // {0, 0}: none
+    auto find = [&](int p) {
+      for (const auto& first : choices)
+        for (const auto& second : choices) {
+          std::array<DeltaSwap, 4> swaps{};
+          if (first[0] != first[1]) {
+            const auto pair = swapAxes(first[0], first[1]);
+            swaps[0] = pair[0], swaps[1] = pair[1];
+          }
+          if (second[0] != second[1]) {
+            const auto pair = swapAxes(second[0], second[1]);
+            swaps[2] = pair[0], swaps[3] = pair[1];
+          }
+          permutationSwaps[size_t(p)] = swaps;
+          bool same = true;
+          for (int bit = 0; bit < 64 && same; ++bit)
+            same =
+                moveBrick(8 * p, uint64_t{1} << bit) == transformBrick(8 * p, uint64_t{1} << bit);
+          if (same) return;
+        }
+    };
+    for (int p = 0; p < 6; ++p) find(p);
   }
 };
 
