@@ -1,6 +1,7 @@
 // Mrays/s of the plain DAG and of the compact encodings, each traced in
 // place, same camera and effects as docs/tracing.md, in the same run.
-//   compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] [--threads 1] [--turns 5]
+//   compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] [--threads 1] [--turns
+//   5]
 // Rates are rays per second of processor time (the best of `turns` frames
 // each, the encodings in turns); shadow rays: what they add to the frame.
 // Prints a Markdown table (docs/compact.md, "Tracing in place").
@@ -36,7 +37,8 @@ Scene sceneOf(const Options& o, bool shadows) {
   Scene scene;
   scene.width = scene.height = o.size;
   scene.threads = o.threads;
-  if (shadows) scene.effects.shadowSun = Vec3{0.3, 1.0, 0.2}, scene.effects.light = *scene.effects.shadowSun;
+  if (shadows)
+    scene.effects.shadowSun = Vec3{0.3, 1.0, 0.2}, scene.effects.light = *scene.effects.shadowSun;
   return scene;
 }
 
@@ -59,7 +61,9 @@ struct Entry {
 
 int run(const Options& o) {
   std::filesystem::create_directories(o.cache);
-  std::printf("| scan | grid | encoding | bytes traced | primary Mrays/cpu-s | shadow Mrays/cpu-s | primary ÷ plain | shadow ÷ plain | steps/ray |\n");
+  std::printf(
+      "| scan | grid | encoding | bytes traced | primary Mrays/cpu-s | shadow Mrays/cpu-s | "
+      "primary ÷ plain | shadow ÷ plain | steps/ray |\n");
   std::printf("|---|---|---|---:|---:|---:|---:|---:|---:|\n");
   for (const std::string& scan : o.scans) {
     const std::string name = std::filesystem::path(scan).stem().string();
@@ -80,7 +84,8 @@ int run(const Options& o) {
       const SymmetryGroup groups[] = {SymmetryGroup::Reflections, SymmetryGroup::Full};
       for (int g = 0; g < 2; ++g) {
         const std::string path = base + "-" + compactEncodingKey(groups[g]) + ".svdag";
-        if (!std::filesystem::exists(path)) writeCompactSvdag(path, plain.dag, groups[g], plain.transform, plain.metadataJson);
+        if (!std::filesystem::exists(path))
+          writeCompactSvdag(path, plain.dag, groups[g], plain.transform, plain.metadataJson);
         entries[size_t(g + 1)].label = compactEncodingName(groups[g]);
         entries[size_t(g + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
       }
@@ -91,21 +96,30 @@ int run(const Options& o) {
           RenderStats a, b;
           double start = cpuSeconds();
           render(*e.tracer, e.file->contents().transform, sceneOf(o, false), &a);
-          if (const double s = cpuSeconds() - start; s < e.shading) e.shading = s, e.shadingStats = a;
+          if (const double s = cpuSeconds() - start; s < e.shading)
+            e.shading = s, e.shadingStats = a;
           start = cpuSeconds();
           Image shadowed = render(*e.tracer, e.file->contents().transform, sceneOf(o, true), &b);
-          if (const double s = cpuSeconds() - start; s < e.shadows) e.shadows = s, e.shadowStats = b;
+          if (const double s = cpuSeconds() - start; s < e.shadows)
+            e.shadows = s, e.shadowStats = b;
           if (turn == 0) e.picture = std::move(shadowed);
         }
-      const double plainPrimary = double(entries[0].shadingStats.primaryRays) / entries[0].shading / 1e6;
-      const double plainShadow = double(entries[0].shadowStats.shadowRays) / std::max(1e-9, entries[0].shadows - entries[0].shading) / 1e6;
+      const double plainPrimary =
+          double(entries[0].shadingStats.primaryRays) / entries[0].shading / 1e6;
+      const double plainShadow = double(entries[0].shadowStats.shadowRays) /
+                                 std::max(1e-9, entries[0].shadows - entries[0].shading) / 1e6;
       for (const Entry& e : entries) {
         const double primary = double(e.shadingStats.primaryRays) / e.shading / 1e6;
-        const double shadow = double(e.shadowStats.shadowRays) / std::max(1e-9, e.shadows - e.shading) / 1e6;
-        const bool same = e.picture.rgb == entries[0].picture.rgb && e.picture.depth == entries[0].picture.depth;
-        std::printf("| %s | %d³ | %s%s | %.1f MB | %.1f | %.1f | %.2f | %.2f | %.2f |\n", name.c_str(), 1 << depth, e.label.c_str(),
-                    same ? "" : " (PICTURE DIFFERS)", double(e.tracer->bytes()) / 1e6, primary, shadow, primary / plainPrimary,
-                    shadow / plainShadow, double(e.shadowStats.steps) / double(std::max<uint64_t>(1, e.shadowStats.rays())));
+        const double shadow =
+            double(e.shadowStats.shadowRays) / std::max(1e-9, e.shadows - e.shading) / 1e6;
+        const bool same =
+            e.picture.rgb == entries[0].picture.rgb && e.picture.depth == entries[0].picture.depth;
+        std::printf(
+            "| %s | %d³ | %s%s | %.1f MB | %.1f | %.1f | %.2f | %.2f | %.2f |\n", name.c_str(),
+            1 << depth, e.label.c_str(), same ? "" : " (PICTURE DIFFERS)",
+            double(e.tracer->bytes()) / 1e6, primary, shadow, primary / plainPrimary,
+            shadow / plainShadow,
+            double(e.shadowStats.steps) / double(std::max<uint64_t>(1, e.shadowStats.rays())));
         std::fflush(stdout);
       }
     }
@@ -141,7 +155,9 @@ int main(int argc, char** argv) {
       o.scans.push_back(arg);
   }
   if (o.scans.empty()) {
-    std::fprintf(stderr, "usage: compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] [--threads 1] [--turns 5]\n");
+    std::fprintf(stderr,
+                 "usage: compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] "
+                 "[--threads 1] [--turns 5]\n");
     return 2;
   }
   try {
