@@ -26,12 +26,13 @@ namespace {
 
 // `in` is a .svdag file (rendered with `defaults`, framed to fit) or a scene
 // file (.json); the command line's view options are for the former only.
-int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven, int threads,
-              const std::string& layout, bool force) {
+int runRender(const std::string& in, const std::string& out, Scene defaults, bool viewOptionsGiven,
+              int threads, const std::string& layout, bool force) {
   Scene scene;
   if (std::filesystem::path(in).extension() == ".json") {
     if (viewOptionsGiven)
-      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave out --width, --height, --azimuth, --elevation, --lod");
+      throw Error(ErrorKind::Usage, in + ": a scene file sets the image size and the camera; leave "
+                                         "out --width, --height, --azimuth, --elevation, --lod");
     scene = readScene(in);
   } else {
     scene = std::move(defaults);
@@ -42,21 +43,27 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   // The tracing layout is copied from the plain DAG; in place, compact levels are not expanded.
   const SvdagFile file = SvdagFile::open(scene.dag, layout == "tracing");
   // A compact (version 2) file is traced in place too, not expanded.
-  const auto tracer = makeFileTracer(file.contents(), layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
+  const auto tracer = makeFileTracer(file.contents(),
+                                     layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
   if (file.contents().symmetryGroup != 0 && layout != "tracing")
-    std::fprintf(stderr, "%s: compact levels (%d transforms) traced in place, %llu bytes\n", scene.dag.c_str(),
-                 file.contents().symmetryGroup, static_cast<unsigned long long>(tracer->bytes()));
+    std::fprintf(stderr, "%s: compact levels (%d transforms) traced in place, %llu bytes\n",
+                 scene.dag.c_str(), file.contents().symmetryGroup,
+                 static_cast<unsigned long long>(tracer->bytes()));
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
-  std::fprintf(stderr, "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
-               out.c_str(), scene.width, scene.height, static_cast<unsigned long long>(stats.primaryRays),
-               static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.beams),
-               static_cast<unsigned long long>(stats.emptyBeams), static_cast<unsigned long long>(stats.shadowRays),
-               static_cast<unsigned long long>(stats.aoRays), double(stats.rays()) / stats.seconds / 1e6,
-               double(stats.steps) / double(std::max<uint64_t>(1, stats.rays())), stats.seconds);
+  std::fprintf(
+      stderr,
+      "%s: %dx%d, primary %llu rays (%llu hit, %llu beams, %llu empty), shadow %llu rays, ao %llu "
+      "rays, %.1f Mrays/s, %.2f steps per ray, %.2f s\n",
+      out.c_str(), scene.width, scene.height, static_cast<unsigned long long>(stats.primaryRays),
+      static_cast<unsigned long long>(stats.hits), static_cast<unsigned long long>(stats.beams),
+      static_cast<unsigned long long>(stats.emptyBeams),
+      static_cast<unsigned long long>(stats.shadowRays),
+      static_cast<unsigned long long>(stats.aoRays), double(stats.rays()) / stats.seconds / 1e6,
+      double(stats.steps) / double(std::max<uint64_t>(1, stats.rays())), stats.seconds);
   return 0;
 }
 
@@ -72,10 +79,14 @@ struct PreviewCommand {
 };
 
 void addPreviewCommand(CLI::App& app, PreviewCommand& c) {
-  c.command = app.add_subcommand("preview", "for svodag-serve: the preview of a DAG on an inherited descriptor");
+  c.command = app.add_subcommand(
+      "preview", "for svodag-serve: the preview of a DAG on an inherited descriptor");
   c.command->add_option("--fd", c.fd, "the descriptor of the .svdag file")->required();
   c.command->add_option("--name", c.name, "what errors call the file")->required();
-  c.command->add_option("--checksum", c.checksum, "its header checksum when it was validated (16 hex digits)")->required();
+  c.command
+      ->add_option("--checksum", c.checksum,
+                   "its header checksum when it was validated (16 hex digits)")
+      ->required();
   c.command->add_option("-o,--output", c.out, "the .png, replaced if it exists")->required();
   c.command->add_option("--width", c.width);
   c.command->add_option("--height", c.height);
@@ -91,7 +102,8 @@ int runPreview(const PreviewCommand& c) {
     std::fprintf(stderr, "svodag: error: %s: changed since it was validated\n", c.name.c_str());
     return service::kPreviewChangedExit;
   }
-  crashPoint("preview-traced");  // tests change or kill the renderer here, between validation and trace
+  crashPoint(
+      "preview-traced");  // tests change or kill the renderer here, between validation and trace
   const auto tracer = makeFileTracer(file.contents());
   Scene scene;
   scene.width = c.width, scene.height = c.height;
@@ -104,7 +116,8 @@ int runPreview(const PreviewCommand& c) {
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
   file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
   writeImage(image, c.out);
-  std::printf("rays %llu steps %llu\n", static_cast<unsigned long long>(stats.rays()), static_cast<unsigned long long>(stats.steps));
+  std::printf("rays %llu steps %llu\n", static_cast<unsigned long long>(stats.rays()),
+              static_cast<unsigned long long>(stats.steps));
   return 0;
 }
 
@@ -112,7 +125,9 @@ int runPreview(const PreviewCommand& c) {
 
 int main(int argc, char** argv) {
   ignoreFileSizeSignal();
-  CLI::App app{"svodag-render: `svodag render`, which writes pictures through OpenImageIO (svodag runs it for that command)"};
+  CLI::App app{
+      "svodag-render: `svodag render`, which writes pictures through OpenImageIO (svodag runs it "
+      "for that command)"};
   app.require_subcommand(1);
   RenderCommand c;
   addRenderCommand(app, c);

@@ -77,8 +77,10 @@ class CompactLevelView {
     } else {
       for (uint64_t i = 0; i < 9 && at + i < size_; ++i) {
         const int64_t to = int64_t(8 * i) - int64_t(shift);  // where the byte's bit 0 lands
-        if (to < 0) value |= uint64_t(base_[at + i]) >> -to;
-        else if (to < 64) value |= uint64_t(base_[at + i]) << to;
+        if (to < 0)
+          value |= uint64_t(base_[at + i]) >> -to;
+        else if (to < 64)
+          value |= uint64_t(base_[at + i]) << to;
       }
     }
     return value & valueMask_[code];

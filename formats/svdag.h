@@ -48,7 +48,8 @@ std::string metadataFault(std::string_view text);
 // `expandCompact` false they are not expanded to the plain DAG: `dag` then
 // has the depth alone, and only `compactLevels` hold the voxels (what a
 // tracer in place needs, render/compact_trace.h).
-SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name, bool expandCompact = true);
+SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
+                         bool expandCompact = true);
 
 // An open, validated file; the views in contents() live as long as it does.
 class SvdagFile {
@@ -92,7 +93,7 @@ struct LevelSource {
 // same DAG. File levels are read once: hashed while copied, the header and
 // table written last. Returns the header checksum (SvdagContents::headerChecksum).
 struct WriteOptions {
-  bool flushToDisk = true;            // see AtomicFileWriter (formats/file_io.h)
+  bool flushToDisk = true;             // see AtomicFileWriter (formats/file_io.h)
   std::function<void()> afterSection;  // after each section (progress, fault injection)
   // Once every byte is written, before the file is renamed into place: its
   // header checksum and size (a build journals them there).
@@ -101,8 +102,9 @@ struct WriteOptions {
   // group, given as bytes (writeCompactSvdag in formats/compact.h).
   int symmetryGroup = 0;
 };
-uint64_t writeSvdagLevels(const std::string& path, int depth, const std::vector<LevelSource>& levels,
-                          const WorldTransform& transform, uint64_t voxelCount, const std::string& metadataJson,
+uint64_t writeSvdagLevels(const std::string& path, int depth,
+                          const std::vector<LevelSource>& levels, const WorldTransform& transform,
+                          uint64_t voxelCount, const std::string& metadataJson,
                           const WriteOptions& write = {});
 
 // Writes the DAG atomically. `metadataJson` must be a JSON object; the

@@ -43,7 +43,9 @@ uint32_t below(uint32_t mask, int octant) { return kBitCount[mask & ((1u << octa
 // The two levels under every encoding's interior: a brick's 2x2x2 groups
 // (the node is the 64-bit mask itself) and a group's voxels (the byte).
 struct BrickLevels {
-  static uint32_t mask(int level, int depth, uint64_t node) { return level == depth - 2 ? nonZeroBytes(node) : uint32_t(node); }
+  static uint32_t mask(int level, int depth, uint64_t node) {
+    return level == depth - 2 ? nonZeroBytes(node) : uint32_t(node);
+  }
   static uint64_t child(uint64_t node, int octant) { return node >> (8 * octant) & 0xff; }
 };
 
@@ -58,11 +60,13 @@ class HugePageWords {
     if (count == 0) return;
     constexpr size_t kHuge = size_t{2} << 20;
     mappedBytes_ = (count * sizeof(uint64_t) + kHuge - 1) / kHuge * kHuge + kHuge;  // room to align
-    mapped_ = ::mmap(nullptr, mappedBytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    mapped_ =
+        ::mmap(nullptr, mappedBytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
     if (mapped_ == MAP_FAILED) throw std::bad_alloc();
     const uintptr_t aligned = (reinterpret_cast<uintptr_t>(mapped_) + kHuge - 1) / kHuge * kHuge;
     words_ = reinterpret_cast<uint64_t*>(aligned);
-    ::madvise(words_, mappedBytes_ - kHuge, MADV_HUGEPAGE);  // a hint: without it the pages are small
+    ::madvise(words_, mappedBytes_ - kHuge,
+              MADV_HUGEPAGE);  // a hint: without it the pages are small
   }
   HugePageWords(HugePageWords&& other) noexcept { *this = std::move(other); }
   HugePageWords& operator=(HugePageWords&& other) noexcept {
@@ -91,8 +95,10 @@ class HugePageWords {
 class DagTree {
  public:
   using Ref = uint64_t;
-  explicit DagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
-    for (size_t l = 0; l < dag.interior.size(); ++l) levels_[l] = dag.interior[l].data(), words_[l] = dag.interior[l].size();
+  explicit DagTree(const DagView& dag)
+      : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
+    for (size_t l = 0; l < dag.interior.size(); ++l)
+      levels_[l] = dag.interior[l].data(), words_[l] = dag.interior[l].size();
     leaves_ = dag.leaves.data();
     leafCount_ = dag.leaves.size();
   }
@@ -100,7 +106,8 @@ class DagTree {
   bool empty() const { return empty_; }
   Ref root() const { return 0; }
   uint32_t mask(int level, Ref node) const {
-    return level < depth_ - 2 ? childMaskOf(levels_[size_t(level)][node]) : BrickLevels::mask(level, depth_, node);
+    return level < depth_ - 2 ? childMaskOf(levels_[size_t(level)][node])
+                              : BrickLevels::mask(level, depth_, node);
   }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
@@ -131,9 +138,11 @@ class TracingDagTree {
   using Ref = uint64_t;  // interior: slab << 40 | block << 8 | mask; brick levels: as BrickLevels
   static constexpr int kBlockShift = 8, kSlabShift = 40;
   static constexpr uint64_t kBlockBits = 0xffffffffu;
-  explicit TracingDagTree(const DagView& dag) : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
+  explicit TracingDagTree(const DagView& dag)
+      : depth_(dag.depth), empty_(dag.interior.empty() || dag.interior[0].empty()) {
     if (empty_) return;
-    const std::vector<std::vector<uint32_t>> slabs = detail::nodeSlabs(dag, int(std::max(1u, std::thread::hardware_concurrency())));
+    const std::vector<std::vector<uint32_t>> slabs =
+        detail::nodeSlabs(dag, int(std::max(1u, std::thread::hardware_concurrency())));
     // placed[l][w]: block + 1 of the node at word w of interior level l
     // (0: not placed yet). Each node is placed the first time it is
     // reached, then its children, depth first.
@@ -142,7 +151,8 @@ class TracingDagTree {
     // One entry per child of every node: the words that are not headers.
     uint64_t children = 0;
     for (auto level : dag.interior) children += level.size() - interiorNodeCount(level);
-    if (children >= (uint64_t{1} << 32)) throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
+    if (children >= (uint64_t{1} << 32))
+      throw Error(ErrorKind::Internal, "the DAG is too large to copy for tracing");
     entries_ = HugePageWords(size_t(children));
     uint64_t used = 0;
     auto place = [&](auto& self, int level, uint32_t word) -> uint64_t {
@@ -151,14 +161,17 @@ class TracingDagTree {
       const uint32_t* node = dag.interior[l].data() + word;
       const int count = std::popcount(childMaskOf(node[0]));
       const uint64_t block = used;
-      if (used + uint64_t(count) > children) throw Error(ErrorKind::Internal, "the DAG's children outnumber its words");
+      if (used + uint64_t(count) > children)
+        throw Error(ErrorKind::Internal, "the DAG's children outnumber its words");
       if (l > 0) placed[l][word] = uint32_t(block + 1);
       used += uint64_t(count);
       for (int i = 0; i < count; ++i) {
         const uint32_t ref = node[1 + i];
-        entries_[block + size_t(i)] = level + 1 < depth_ - 2 ? uint64_t(slabs[l + 1][ref]) << kSlabShift | self(self, level + 1, ref) << kBlockShift |
-                                                                    childMaskOf(dag.interior[l + 1][ref])
-                                                              : dag.leaves[ref];
+        entries_[block + size_t(i)] = level + 1 < depth_ - 2
+                                          ? uint64_t(slabs[l + 1][ref]) << kSlabShift |
+                                                self(self, level + 1, ref) << kBlockShift |
+                                                childMaskOf(dag.interior[l + 1][ref])
+                                          : dag.leaves[ref];
       }
       return block;
     };
@@ -168,7 +181,9 @@ class TracingDagTree {
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
   Ref root() const { return root_; }
-  uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? uint32_t(node & 0xff) : BrickLevels::mask(level, depth_, node); }
+  uint32_t mask(int level, Ref node) const {
+    return level < depth_ - 2 ? uint32_t(node & 0xff) : BrickLevels::mask(level, depth_, node);
+  }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
     const uint64_t entry = entries_[(node >> kBlockShift & kBlockBits) + below(mask, octant)];
@@ -195,14 +210,16 @@ class TracingDagTree {
 class PointerSvoTree {
  public:
   using Ref = uint64_t;
-  PointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {}
+  PointerSvoTree(std::span<const uint8_t> bytes, int depth)
+      : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {}
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
   Ref root() const { return 0; }
   uint32_t mask(int level, Ref node) const {
     if (level >= depth_ - 2) return BrickLevels::mask(level, depth_, node);
     uint32_t m = 0;
-    for (int octant = 0; octant < 8; ++octant) m |= uint32_t(load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant))) != 0) << octant;
+    for (int octant = 0; octant < 8; ++octant)
+      m |= uint32_t(load<uint32_t>(bytes_ + 4 * (node + uint64_t(octant))) != 0) << octant;
     return m;
   }
   Ref child(int level, Ref node, uint32_t, int octant) const {
@@ -222,9 +239,11 @@ class PointerSvoTree {
 class MaskPointerSvoTree {
  public:
   using Ref = uint64_t;
-  MaskPointerSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
+  MaskPointerSvoTree(std::span<const uint8_t> bytes, int depth)
+      : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
     if (!empty_) {
-      if (bytes.size() < 4) throw Error(ErrorKind::Format, "mask-pointer SVO: shorter than its header");
+      if (bytes.size() < 4)
+        throw Error(ErrorKind::Format, "mask-pointer SVO: shorter than its header");
       interiorCount_ = load<uint32_t>(bytes_);
     }
   }
@@ -236,8 +255,11 @@ class MaskPointerSvoTree {
   }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
-    const uint64_t index = uint64_t(load<uint32_t>(bytes_ + 4 + 5 * node + 1)) + below(mask, octant);
-    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + 4 + 5 * interiorCount_ + 8 * (index - interiorCount_));
+    const uint64_t index =
+        uint64_t(load<uint32_t>(bytes_ + 4 + 5 * node + 1)) + below(mask, octant);
+    return level + 1 < depth_ - 2
+               ? index
+               : load<uint64_t>(bytes_ + 4 + 5 * interiorCount_ + 8 * (index - interiorCount_));
   }
 
  private:
@@ -253,20 +275,24 @@ class MaskPointerSvoTree {
 class BreadthFirstSvoTree {
  public:
   using Ref = uint64_t;
-  BreadthFirstSvoTree(std::span<const uint8_t> bytes, int depth) : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
+  BreadthFirstSvoTree(std::span<const uint8_t> bytes, int depth)
+      : bytes_(bytes.data()), depth_(depth), empty_(bytes.empty()) {
     if (empty_) return;
     // The interior's size, level by level from the root.
     uint64_t levelStart = 0, levelCount = 1;
     for (int l = 0; l < depth - 2; ++l) {
-      if (levelStart + levelCount > bytes.size()) throw Error(ErrorKind::Format, "breadth-first SVO: masks run past the end");
+      if (levelStart + levelCount > bytes.size())
+        throw Error(ErrorKind::Format, "breadth-first SVO: masks run past the end");
       uint64_t next = 0;
-      for (uint64_t i = levelStart; i < levelStart + levelCount; ++i) next += uint64_t(std::popcount(bytes_[i]));
+      for (uint64_t i = levelStart; i < levelStart + levelCount; ++i)
+        next += uint64_t(std::popcount(bytes_[i]));
       levelStart += levelCount;
       levelCount = next;
     }
     interiorCount_ = levelStart;
     if (bytes.size() != interiorCount_ + 8 * levelCount)
-      throw Error(ErrorKind::Format, "breadth-first SVO: the masks call for " + std::to_string(levelCount) + " leaves");
+      throw Error(ErrorKind::Format, "breadth-first SVO: the masks call for " +
+                                         std::to_string(levelCount) + " leaves");
     rank_.resize(interiorCount_ / 8 + 1);
     uint64_t before = 0;
     for (uint64_t i = 0; i < interiorCount_; ++i) {
@@ -277,14 +303,20 @@ class BreadthFirstSvoTree {
   int depth() const { return depth_; }
   bool empty() const { return empty_; }
   Ref root() const { return 0; }
-  uint32_t mask(int level, Ref node) const { return level < depth_ - 2 ? bytes_[node] : BrickLevels::mask(level, depth_, node); }
+  uint32_t mask(int level, Ref node) const {
+    return level < depth_ - 2 ? bytes_[node] : BrickLevels::mask(level, depth_, node);
+  }
   Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) return BrickLevels::child(node, octant);
     // The 8 masks from node & ~7 lie inside the buffer: the leaves follow.
     const uint64_t lowBytes = (node & 7) == 0 ? 0 : ~uint64_t{0} >> (64 - 8 * (node & 7));
-    const uint64_t index = 1 + rank_[node / 8] + uint64_t(std::popcount(load<uint64_t>(bytes_ + (node & ~uint64_t{7})) & lowBytes)) +
-                           below(mask, octant);
-    return level + 1 < depth_ - 2 ? index : load<uint64_t>(bytes_ + interiorCount_ + 8 * (index - interiorCount_));
+    const uint64_t index =
+        1 + rank_[node / 8] +
+        uint64_t(std::popcount(load<uint64_t>(bytes_ + (node & ~uint64_t{7})) & lowBytes)) +
+        below(mask, octant);
+    return level + 1 < depth_ - 2
+               ? index
+               : load<uint64_t>(bytes_ + interiorCount_ + 8 * (index - interiorCount_));
   }
   uint64_t indexBytes() const { return rank_.size() * sizeof(uint64_t); }
 
@@ -298,20 +330,24 @@ class BreadthFirstSvoTree {
 
 // The .svdag-style levels as the mask-pointer DAG encoding lays them out.
 // Leaves that do not lie 8-byte aligned in memory are copied to `aligned`.
-DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth, std::vector<uint64_t>& aligned) {
+DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth,
+                           std::vector<uint64_t>& aligned) {
   DagView view;
   view.depth = depth;
   if (bytes.empty()) return view;
   const uint32_t levels = load<uint32_t>(bytes.data());
   if (bytes.size() < 4 + 4 * uint64_t(levels) || int(levels) != depth - 1)
-    throw Error(ErrorKind::Format, "mask-pointer DAG: level count does not match depth " + std::to_string(depth));
+    throw Error(ErrorKind::Format,
+                "mask-pointer DAG: level count does not match depth " + std::to_string(depth));
   uint64_t at = 4 + 4 * uint64_t(levels);
   for (uint32_t l = 0; l < levels; ++l) {
     const uint64_t words = load<uint32_t>(bytes.data() + 4 + 4 * l);
-    if (at + 4 * words > bytes.size()) throw Error(ErrorKind::Format, "mask-pointer DAG: level past the end");
+    if (at + 4 * words > bytes.size())
+      throw Error(ErrorKind::Format, "mask-pointer DAG: level past the end");
     const uint8_t* begin = bytes.data() + at;
     if (l + 1 < levels)
-      view.interior.emplace_back(reinterpret_cast<const uint32_t*>(begin), size_t(words));  // 4-aligned: 4 + 4k bytes in
+      view.interior.emplace_back(reinterpret_cast<const uint32_t*>(begin),
+                                 size_t(words));  // 4-aligned: 4 + 4k bytes in
     else if (reinterpret_cast<uintptr_t>(begin) % 8 == 0)
       view.leaves = {reinterpret_cast<const uint64_t*>(begin), size_t(words / 2)};
     else {
@@ -326,17 +362,19 @@ DagView maskPointerDagView(std::span<const uint8_t> bytes, int depth, std::vecto
 
 // The cubes of level `stop` that hold voxels, merged into one box.
 template <class Tree>
-void growBounds(const Tree& tree, int level, typename Tree::Ref node, const std::array<int64_t, 3>& corner, int stop,
-                VoxelBox& box) {
+void growBounds(const Tree& tree, int level, typename Tree::Ref node,
+                const std::array<int64_t, 3>& corner, int stop, VoxelBox& box) {
   const int64_t size = int64_t{1} << (tree.depth() - level);
   if (level == stop) {
-    for (size_t a = 0; a < 3; ++a) box.lo[a] = std::min(box.lo[a], corner[a]), box.hi[a] = std::max(box.hi[a], corner[a] + size);
+    for (size_t a = 0; a < 3; ++a)
+      box.lo[a] = std::min(box.lo[a], corner[a]), box.hi[a] = std::max(box.hi[a], corner[a] + size);
     return;
   }
   const uint32_t mask = tree.mask(level, node);
   for (int octant = 0; octant < 8; ++octant) {
     if (!(mask >> octant & 1)) continue;
-    const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2, corner[1] + (octant >> 1 & 1) * size / 2,
+    const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2,
+                                      corner[1] + (octant >> 1 & 1) * size / 2,
                                       corner[2] + (octant >> 2 & 1) * size / 2};
     growBounds(tree, level + 1, tree.child(level, node, mask, octant), c, stop, box);
   }
@@ -388,7 +426,8 @@ template <class Tree>
 VoxelBox occupiedBoxOf(const Tree& tree) {
   if (tree.empty()) return {};
   VoxelBox box;
-  for (int a = 0; a < 3; ++a) box.lo[a] = extremeAlong(tree, a, false), box.hi[a] = extremeAlong(tree, a, true);
+  for (int a = 0; a < 3; ++a)
+    box.lo[a] = extremeAlong(tree, a, false), box.hi[a] = extremeAlong(tree, a, true);
   return box;
 }
 
@@ -402,7 +441,12 @@ template <class Tree>
 class TreeTracer final : public Tracer {
  public:
   TreeTracer(Tree tree, uint64_t bytes, std::shared_ptr<const void> keep = nullptr, int ways = 0)
-      : keep_(std::move(keep)), tree_(std::move(tree)), bounds_(boundsOf(tree_)), occupied_(occupiedBoxOf(tree_)), bytes_(bytes), ways_(ways) {
+      : keep_(std::move(keep)),
+        tree_(std::move(tree)),
+        bounds_(boundsOf(tree_)),
+        occupied_(occupiedBoxOf(tree_)),
+        bytes_(bytes),
+        ways_(ways) {
     // Interleaving pays where the walk waits on memory: a structure far
     // larger than the last-level cache (tens of MB). In cache, one walk at
     // a time keeps its state in registers and is faster. The wide walk
@@ -410,26 +454,39 @@ class TreeTracer final : public Tracer {
     constexpr uint64_t kFarPastTheCache = uint64_t{64} << 20;
     lanes_ = ways_ == 0 && __builtin_cpu_supports("avx2");
     if (ways_ == 0) ways_ = bytes_ > kFarPastTheCache ? 4 : 1;
-    if (ways_ < 1 || ways_ > 4) throw Error(ErrorKind::Usage, "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
+    if (ways_ < 1 || ways_ > 4)
+      throw Error(ErrorKind::Usage,
+                  "a tracer interleaves 1 to 4 rays, not " + std::to_string(ways_));
   }
   int depth() const override { return tree_.depth(); }
-  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax, double coneSlope,
-               double tMin) const override {
+  RayHit trace(const std::array<double, 3>& origin, const std::array<double, 3>& direction,
+               double tMax, double coneSlope, double tMin) const override {
     return detail::traverse(tree_, bounds_, origin, direction, tMax, coneSlope, tMin);
   }
-  void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, std::span<RayHit> hits) const override {
-    if (hits.size() < rays.size()) throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+  void traceMany(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                 std::span<RayHit> hits) const override {
+    if (hits.size() < rays.size())
+      throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
     if constexpr (kWide)
       if (lanes_ && coneSlope == 0 && rays.size() > detail::WideWalk<Tree>::kRaysInFlight)
         return detail::WideWalk<Tree>::run(tree_, bounds_, rays, tMax, tMin, hits.data());
     switch (ways_) {
-      case 1: return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
-      case 2: return detail::traverseMany<Tree, 2>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
-      case 3: return detail::traverseMany<Tree, 3>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
-      default: return detail::traverseMany<Tree, 4>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits.data());
+      case 1:
+        return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin,
+                                             hits.data());
+      case 2:
+        return detail::traverseMany<Tree, 2>(tree_, bounds_, rays, tMax, coneSlope, tMin,
+                                             hits.data());
+      case 3:
+        return detail::traverseMany<Tree, 3>(tree_, bounds_, rays, tMax, coneSlope, tMin,
+                                             hits.data());
+      default:
+        return detail::traverseMany<Tree, 4>(tree_, bounds_, rays, tMax, coneSlope, tMin,
+                                             hits.data());
     }
   }
-  double beamStart(const std::array<double, 3>& origin, const std::array<std::array<double, 3>, 4>& corners,
+  double beamStart(const std::array<double, 3>& origin,
+                   const std::array<std::array<double, 3>, 4>& corners,
                    int64_t cellSize) const override {
     return detail::beamStart(tree_, bounds_, origin, corners, cellSize, lanes_);
   }
@@ -473,7 +530,8 @@ uint64_t dagBytes(const DagView& dag) {
 
 }  // namespace
 
-RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin, const std::array<double, 3>& direction, double tMax) {
+RayHit traceRay(const DagView& dag, const std::array<double, 3>& origin,
+                const std::array<double, 3>& direction, double tMax) {
   return detail::traverse(DagTree(dag), wholeGrid(dag.depth), origin, direction, tMax, 0);
 }
 
@@ -481,32 +539,41 @@ std::unique_ptr<Tracer> makeDagTracer(const DagView& dag, DagLayout layout, int 
   if (layout == DagLayout::Tracing) {
     TracingDagTree tree(dag);
     const uint64_t bytes = tree.bytes();
-    return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes, nullptr, interleave);
+    return std::make_unique<TreeTracer<TracingDagTree>>(std::move(tree), bytes, nullptr,
+                                                        interleave);
   }
   return std::make_unique<TreeTracer<DagTree>>(DagTree(dag), dagBytes(dag), nullptr, interleave);
 }
 
-std::unique_ptr<Tracer> makeCompactTracer(int depth, const std::vector<std::span<const uint8_t>>& levels, int interleave) {
+std::unique_ptr<Tracer> makeCompactTracer(int depth,
+                                          const std::vector<std::span<const uint8_t>>& levels,
+                                          int interleave) {
   uint64_t bytes = 0;
   for (auto level : levels) bytes += level.size();
-  return std::make_unique<TreeTracer<detail::CompactTree>>(detail::CompactTree(depth, levels), bytes, nullptr, interleave);
+  return std::make_unique<TreeTracer<detail::CompactTree>>(detail::CompactTree(depth, levels),
+                                                           bytes, nullptr, interleave);
 }
 
 std::unique_ptr<Tracer> makeFileTracer(const SvdagContents& contents, DagLayout layout) {
   if (layout == DagLayout::InPlace && !contents.compactLevels.empty())
     return makeCompactTracer(contents.dag.depth, contents.compactLevels);
   if (contents.dag.interior.empty())
-    throw Error(ErrorKind::Internal, "makeFileTracer: the compact levels were not expanded for the tracing layout");
+    throw Error(ErrorKind::Internal,
+                "makeFileTracer: the compact levels were not expanded for the tracing layout");
   return makeDagTracer(contents.dag, layout);
 }
 
-std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes, int depth) {
-  if (depth < kMinDepth || depth > kMaxDepth) throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " is out of range");
+std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes,
+                                          int depth) {
+  if (depth < kMinDepth || depth > kMaxDepth)
+    throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " is out of range");
   switch (encoding) {
     case Encoding::PointerSvo:
-      return std::make_unique<TreeTracer<PointerSvoTree>>(PointerSvoTree(bytes, depth), bytes.size());
+      return std::make_unique<TreeTracer<PointerSvoTree>>(PointerSvoTree(bytes, depth),
+                                                          bytes.size());
     case Encoding::MaskPointerSvo:
-      return std::make_unique<TreeTracer<MaskPointerSvoTree>>(MaskPointerSvoTree(bytes, depth), bytes.size());
+      return std::make_unique<TreeTracer<MaskPointerSvoTree>>(MaskPointerSvoTree(bytes, depth),
+                                                              bytes.size());
     case Encoding::BreadthFirstSvo: {
       BreadthFirstSvoTree tree(bytes, depth);
       const uint64_t total = bytes.size() + tree.indexBytes();
