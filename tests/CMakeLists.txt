@@ -37,6 +37,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/workdir_test.cpp
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
+  ${PROJECT_SOURCE_DIR}/render/compact_trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
@@ -120,3 +121,5 @@ add_test(NAME format_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME compact_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME compact_render
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_render_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)

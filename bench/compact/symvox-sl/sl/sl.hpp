@@ -61,8 +61,7 @@ struct fixed_size_point {
   SL_OP(*)
   SL_OP(/)
 #undef SL_OP
-      fixed_size_point
-      operator-() const {
+  fixed_size_point operator-() const {
     fixed_size_point r;
     for (std::size_t i = 0; i < N; ++i) r.v[i] = -v[i];
     return r;

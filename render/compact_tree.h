@@ -1,0 +1,186 @@
+#pragma once
+// The compact levels of a version-2 .svdag as a Tree for the traversal
+// (render/traverse.h), read where they lie (internal to render/).
+//
+// A stored node stands for its image under the transform its reference
+// carries: the walk keeps that transform beside the node's byte offset
+// (it rides on the traversal's stack in the Ref) and maps octants through
+// it instead of mirroring the ray. The node's real child mask is its stored
+// mask moved by the transform; its child in real octant o is the stored
+// child in octant inverse(t)(o), under compose(t, that child's transform).
+// A leaf brick is moved once when it is entered, so the two brick levels
+// are walked exactly as in the plain DAG.
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "core/dag.h"
+#include "core/symmetry.h"
+#include "formats/compact.h"
+#include "render/traverse.h"
+
+namespace svodag::detail {
+
+// The 48 transforms' actions by table: a stored mask of octants moved, the
+// stored octant a real one comes from, composition.
+// A reflection of a 4x4x4 brick by swaps of bit blocks: mirroring axis a
+// flips the voxel's coordinate bits a and a + 3 of its bit index (Morton
+// order), and flipping index bit k swaps blocks of 2^k bits.
+inline uint64_t reflectBrick(int reflections, uint64_t brick) {
+  constexpr uint64_t kLow[6] = {0x5555555555555555ull, 0x3333333333333333ull,
+                                0x0f0f0f0f0f0f0f0full, 0x00ff00ff00ff00ffull,
+                                0x0000ffff0000ffffull, 0x00000000ffffffffull};
+  // Selected, not branched on: the transforms along rays are unpredictable.
+  for (int k = 0; k < 6; ++k) {
+    const uint64_t swapped = (brick & kLow[k]) << (1 << k) | (brick >> (1 << k) & kLow[k]);
+    const uint64_t take = uint64_t{0} - uint64_t(reflections >> (k % 3) & 1);
+    brick = (swapped & take) | (brick & ~take);
+  }
+  return brick;
+}
+
+struct CompactTransformTables {
+  std::array<std::array<uint8_t, 256>, 48> moveMask{};
+  std::array<std::array<uint8_t, 8>, 48> octantTo{}, octantFrom{};
+  std::array<std::array<uint8_t, 48>, 48> compose{};
+  // A node header's low and high byte (4 octants' codes each) to the real
+  // octants that hold a child: the child mask, moved, in one step.
+  std::array<std::array<std::array<uint8_t, 256>, 2>, 48> moveHeaderByte{};
+  static const CompactTransformTables& get() {
+    static const CompactTransformTables tables = [] {
+      CompactTransformTables t;
+      for (int g = 0; g < 48; ++g) {
+        for (int o = 0; o < 8; ++o) {
+          t.octantTo[g][o] = uint8_t(transformOctant(g, o));
+          t.octantFrom[g][o] = uint8_t(transformOctant(inverseTransform(g), o));
+        }
+        for (int m = 0; m < 256; ++m)
+          for (int o = 0; o < 8; ++o)
+            if (m >> o & 1) t.moveMask[g][m] |= uint8_t(1u << t.octantTo[g][o]);
+        for (int h = 0; h < 48; ++h) t.compose[g][h] = uint8_t(composeTransforms(g, h));
+        for (int half = 0; half < 2; ++half)
+          for (int b = 0; b < 256; ++b)
+            t.moveHeaderByte[g][half][b] =
+                t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
+      }
+      t.findPermutationSwaps();
+      return t;
+    }();
+    return tables;
+  }
+  // transformBrick by swaps of bits: the axis permutation (as found at
+  // construction), then the reflections.
+  uint64_t moveBrick(int g, uint64_t brick) const {
+    for (const DeltaSwap& swap : permutationSwaps[size_t(g >> 3)]) {
+      const uint64_t t = ((brick >> swap.shift) ^ brick) & swap.lower;
+      brick ^= t ^ (t << swap.shift);
+    }
+    return reflectBrick(g & 7, brick);
+  }
+  // Swaps the bits at `lower` with those `shift` above them (none: lower 0).
+  struct DeltaSwap {
+    uint64_t lower = 0;
+    int shift = 0;
+  };
+  // Per axis permutation: swapping two axes swaps two pairs of bits of the
+  // bit index (coordinate bits a and a + 3); two axis swaps make any
+  // permutation, so four delta swaps.
+  std::array<std::array<DeltaSwap, 4>, 6> permutationSwaps{};
+  static std::array<DeltaSwap, 2> swapAxes(int a, int b) {
+    std::array<DeltaSwap, 2> out{};
+    for (int k = 0; k < 2; ++k) {
+      const int i = a + 3 * k, j = b + 3 * k;  // index bits, i < j
+      for (int p = 0; p < 64; ++p)
+        if ((p >> i & 1) && !(p >> j & 1)) out[size_t(k)].lower |= uint64_t{1} << p;
+      out[size_t(k)].shift = (1 << j) - (1 << i);
+    }
+    return out;
+  }
+  // The sequence of at most two axis swaps that moves every voxel as
+  // transformBrick(8 * p) does.
+  void findPermutationSwaps() {
+    const std::array<std::array<int, 2>, 4> choices = {
+        {{0, 0}, {0, 1}, {0, 2}, {1, 2}}};  // {0, 0}: none
+    auto find = [&](int p) {
+      for (const auto& first : choices)
+        for (const auto& second : choices) {
+          std::array<DeltaSwap, 4> swaps{};
+          if (first[0] != first[1]) {
+            const auto pair = swapAxes(first[0], first[1]);
+            swaps[0] = pair[0], swaps[1] = pair[1];
+          }
+          if (second[0] != second[1]) {
+            const auto pair = swapAxes(second[0], second[1]);
+            swaps[2] = pair[0], swaps[3] = pair[1];
+          }
+          permutationSwaps[size_t(p)] = swaps;
+          bool same = true;
+          for (int bit = 0; bit < 64 && same; ++bit)
+            same =
+                moveBrick(8 * p, uint64_t{1} << bit) == transformBrick(8 * p, uint64_t{1} << bit);
+          if (same) return;
+        }
+    };
+    for (int p = 0; p < 6; ++p) find(p);
+  }
+};
+
+class CompactTree {
+ public:
+  // Interior levels: byte offset << 6 | transform; the brick levels: the
+  // brick moved into place, then its byte (as the plain DAG's tree).
+  using Ref = uint64_t;
+  static constexpr int kTransformShift = 6;
+
+  // `levels`: the file's level sections, root first, leaves last (validated).
+  CompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels)
+      : depth_(depth), tables_(&CompactTransformTables::get()) {
+    for (size_t l = 0; l + 1 < levels.size(); ++l) levels_[l] = CompactLevelView(levels[l]);
+    empty_ = levels.size() < 2;
+    if (empty_) return;
+    transformBits_ = transformBits(SymmetryGroup(levels_[0].group()));
+    leaves_ = reinterpret_cast<const uint64_t*>(levels.back().data());
+    leafCount_ = levels.back().size() / 8;
+  }
+  int depth() const { return depth_; }
+  bool empty() const { return empty_; }
+  Ref root() const {
+    return uint64_t(levels_[0].rootTransform() < 48 ? levels_[0].rootTransform() : 0);
+  }
+  [[gnu::always_inline]] uint32_t mask(int level, Ref node) const {
+    if (level == depth_ - 1) return uint32_t(node);
+    if (level == depth_ - 2) return nonZeroBytes(node);
+    const CompactLevelView& view = levels_[size_t(level)];
+    const uint32_t header = view.header(node >> kTransformShift);
+    const auto& move = tables_->moveHeaderByte[node & 63];
+    return move[0][header & 0xff] | move[1][header >> 8];
+  }
+  [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t, int octant) const {
+    if (level >= depth_ - 2) return node >> (8 * octant) & 0xff;
+    const CompactLevelView& view = levels_[size_t(level)];
+    const uint64_t at = node >> kTransformShift;
+    const int t = int(node & 63);
+    const uint64_t value = view.reference(at, view.header(at), tables_->octantFrom[t][octant]);
+    const uint64_t stored = value & ((uint64_t{1} << transformBits_) - 1);
+    const int transform = tables_->compose[t][stored < 48 ? stored : 0];
+    const uint64_t position = value >> transformBits_;
+    if (level + 1 < depth_ - 2) {
+      // Within the level below: out of it (a file rewritten under the walk) reads its first node.
+      return (position < levels_[size_t(level) + 1].size() ? position : 0) << kTransformShift |
+             uint64_t(transform);
+    }
+    return tables_->moveBrick(transform, leaves_[position < leafCount_ ? position : 0]);
+  }
+
+ private:
+  int depth_;
+  bool empty_ = true;
+  int transformBits_ = 3;
+  const CompactTransformTables* tables_;
+  std::array<CompactLevelView, kMaxDepth> levels_{};
+  const uint64_t* leaves_ = nullptr;
+  uint64_t leafCount_ = 0;
+};
+
+}  // namespace svodag::detail
