@@ -3,9 +3,10 @@
 
    same_instructions.py OLD.o NEW.o [RENAMED_NAMESPACE]
 
-Compares the disassembly (objdump -d) function by function, with addresses
-and jump offsets left out and RENAMED_NAMESPACE (default svodag_old) read
-as svodag, and prints the functions whose instructions differ."""
+Compares the disassembly (objdump -d) function by function, with addresses,
+jump targets and the padding nops after a function left out and
+RENAMED_NAMESPACE (default svodag_old) read as svodag, and prints the
+functions whose instructions differ."""
 import re
 import subprocess
 import sys
@@ -24,7 +25,12 @@ def functions(path, renamed):
             found[name] = []
         elif name and "\t" in line:
             instruction = line.split("\t", 1)[1]
-            found[name].append(re.sub(r"[0-9a-f]+ <[^>]*>", "<>", instruction))
+            # The target's whole name: a demangled template name holds '>' itself,
+            # and a jump into a .cold part is named by whichever symbol lies nearest.
+            found[name].append(re.sub(r"[0-9a-f]+ <.*>$", "<>", instruction.strip()))
+    for body in found.values():  # padding to the next function's alignment
+        while body and (body[-1].startswith(("nop", "data16", "cs nop", "xchg   %ax,%ax")) or body[-1] == "int3"):
+            body.pop()
     return found
 
 
