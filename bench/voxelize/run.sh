@@ -35,5 +35,7 @@ scans=("$top/data/bunny.ply")
   echo
   "$build/bench/voxelize_bench" --sliver-modes 12,13,14,15,16,17,18 --repeat 3
   cat "$top/bench/voxelize/sliver_modes.md"
+  echo
+  cat "$top/bench/voxelize/ab.md"  # measured by bench/voxelize/ab.sh, not rerun here
 } >"$top/docs/voxelize.md"
 cat "$top/docs/voxelize.md"
