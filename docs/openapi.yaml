@@ -260,14 +260,14 @@ paths:
                   id: {type: string}
                   bytes: {type: integer}
                   checksum: {type: string}
-                  header: {type: object, properties: {depth: {type: integer}, voxels: {type: integer}, origin: {type: array, items: {type: number}}, voxel_size: {type: number}}}
+                  header: {type: object, properties: {depth: {type: integer}, voxels: {type: integer}, origin: {type: array, items: {type: number}}, voxel_size: {type: number}, encoding: {type: string, enum: [plain, compact], description: 'compact: a version-2 file of compact levels (docs/compact.md)'}}}
                   levels:
                     type: array
                     items:
                       type: object
                       properties:
                         level: {type: integer}
-                        kind: {type: string, enum: [interior, leaves]}
+                        kind: {type: string, enum: [interior, leaves, compact-interior, compact-leaves]}
                         offset: {type: integer}
                         bytes: {type: integer}
                         xxh3: {type: string}

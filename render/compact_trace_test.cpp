@@ -13,7 +13,7 @@
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
-#include "pipeline/reduce.h"
+#include "core/reduce.h"
 #include "render/compact_tree.h"
 #include "render/render.h"
 #include "tests/support/voxel_sets.h"

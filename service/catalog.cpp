@@ -48,7 +48,17 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
   // the coarse levels first with Range requests.
   const uint8_t* base = file.bytes().data();
   nlohmann::json levels = nlohmann::json::array();
-  for (size_t l = 0; l < c.dag.interior.size(); ++l) {
+  // A compact (version 2) file's levels are its compact sections; its `dag`
+  // is the plain DAG expanded in memory, whose addresses are not offsets.
+  for (size_t l = 0; l < c.compactLevels.size(); ++l) {
+    const bool leaves = l + 1 == c.compactLevels.size();
+    levels.push_back({{"level", l},
+                      {"kind", leaves ? "compact-leaves" : "compact-interior"},
+                      {"offset", c.compactLevels[l].data() - base},
+                      {"bytes", c.compactLevels[l].size()},
+                      {"xxh3", hex64(c.levelChecksums[l])}});
+  }
+  for (size_t l = 0; c.compactLevels.empty() && l < c.dag.interior.size(); ++l) {
     const auto words = c.dag.interior[l];
     levels.push_back({{"level", l},
                       {"kind", "interior"},
@@ -56,12 +66,13 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
                       {"bytes", words.size_bytes()},
                       {"xxh3", hex64(c.levelChecksums[l])}});
   }
-  levels.push_back({{"level", c.dag.interior.size()},
-                    {"kind", "leaves"},
-                    {"offset", reinterpret_cast<const uint8_t*>(c.dag.leaves.data()) - base},
-                    {"bytes", c.dag.leaves.size_bytes()},
-                    {"nodes", c.dag.leaves.size()},
-                    {"xxh3", hex64(c.levelChecksums.back())}});
+  if (c.compactLevels.empty())
+    levels.push_back({{"level", c.dag.interior.size()},
+                      {"kind", "leaves"},
+                      {"offset", reinterpret_cast<const uint8_t*>(c.dag.leaves.data()) - base},
+                      {"bytes", c.dag.leaves.size_bytes()},
+                      {"nodes", c.dag.leaves.size()},
+                      {"xxh3", hex64(c.levelChecksums.back())}});
   const nlohmann::json meta = {
       {"id", id},
       {"bytes", info.bytes},
@@ -70,7 +81,8 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
        {{"depth", c.dag.depth},
         {"voxels", c.voxelCount},
         {"origin", c.transform.origin},
-        {"voxel_size", c.transform.voxelSize}}},
+        {"voxel_size", c.transform.voxelSize},
+        {"encoding", c.symmetryGroup ? "compact" : "plain"}}},
       {"levels", levels},
       {"metadata", metadata},
   };

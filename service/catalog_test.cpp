@@ -8,6 +8,11 @@
 #include <fstream>
 #include <span>
 
+#include <nlohmann/json.hpp>
+#include <xxhash.h>
+
+#include "core/symmetry.h"
+#include "formats/compact.h"
 #include "formats/svdag.h"
 #include "service/failure.h"
 #include "tests/support/scratch_dir.h"
@@ -67,6 +72,35 @@ TEST_F(CatalogTest, AValidDagIsDescribedAndListed) {
   ASSERT_EQ(list.size(), 1u);
   EXPECT_EQ(list[0].id, "lattice");
   EXPECT_FALSE(list[0].file);  // a listing holds no descriptor
+}
+
+// /meta's levels are byte ranges of the file whose XXH3 it states: for a
+// compact file its compact sections (its DAG is expanded in memory, at
+// addresses that are no offsets).
+TEST_F(CatalogTest, TheMetaOfEachEncodingNamesTheFilesOwnLevelBytes) {
+  writeDag(root + "/plain.svdag", 5);
+  const SvdagFile plain = SvdagFile::open(root + "/plain.svdag");
+  writeCompactSvdag(root + "/compact.svdag", plain.contents().dag, SymmetryGroup::Full,
+                    plain.contents().transform, plain.contents().metadataJson);
+  Catalog catalog(root);
+  for (const std::string id : {"plain", "compact"}) {
+    const auto dag = catalog.find(id);
+    ASSERT_TRUE(dag.has_value()) << id;
+    const auto meta = nlohmann::json::parse(dag->metaJson);
+    EXPECT_EQ(meta["header"].value("encoding", std::string()), id);
+    std::ifstream in(root + "/" + id + ".svdag", std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    ASSERT_EQ(meta["levels"].size(), 4u) << id;
+    for (const auto& level : meta["levels"]) {
+      const uint64_t offset = level["offset"], length = level["bytes"];
+      ASSERT_LE(offset + length, bytes.size()) << id;
+      char hex[17];
+      std::snprintf(hex, sizeof hex, "%016llx",
+                    static_cast<unsigned long long>(XXH3_64bits(bytes.data() + offset, length)));
+      EXPECT_EQ(level["xxh3"], hex) << id << " level " << level["level"];
+      EXPECT_EQ(std::string(level["kind"]).rfind("compact", 0) == 0, id == "compact");
+    }
+  }
 }
 
 TEST_F(CatalogTest, EachFailureHasItsKind) {
