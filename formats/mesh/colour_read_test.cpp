@@ -200,6 +200,19 @@ TEST(ColourRead, ObjFlatColoursTexturesAndWrapModes) {
   EXPECT_FALSE(streamColoured(dir + "/m.obj", ReadOptions{}).hasColours);
 }
 
+// Found by the mesh fuzzer: "mtllib /" named a folder, and the read failed
+// with an I/O error. A library that is no regular file is a missing one.
+TEST(ColourRead, AMaterialLibraryThatIsNoFileIsWarnedAndUncoloured) {
+  const std::string dir = tempPath("objfolder");
+  std::filesystem::create_directories(dir + "/folder.mtl");
+  const std::string path = dir + "/f.obj";
+  std::ofstream(path) << "mtllib folder.mtl /\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  EXPECT_EQ(streamError(withColour(), path), "");
+  const std::vector<std::string> warnings = streamWarningsWithColour(path);
+  ASSERT_EQ(warnings.size(), 2u);
+  EXPECT_NE(warnings[0].find("folder.mtl: not a regular file"), std::string::npos) << warnings[0];
+}
+
 TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
   const std::string dir = tempPath("objbad");
   std::filesystem::create_directories(dir);

@@ -4,6 +4,7 @@
 // off): "vt" texture coordinates, "mtllib" material libraries (mtl.h) and
 // "usemtl"; normals, groups and smoothing play no part and are skipped. A
 // face may only use the vertices before it, so one pass suffices.
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstring>
@@ -138,6 +139,13 @@ class ObjParser final : public IndexedMeshParser {
       if (::access(library.c_str(), R_OK) != 0) {
         warn(where() + ": material library " + library + ": " + std::strerror(errno) +
              "; its materials are uncoloured");
+        continue;
+      }
+      // A folder, a FIFO or a device named as a library is no library either.
+      struct stat info {};
+      if (::stat(library.c_str(), &info) != 0 || !S_ISREG(info.st_mode)) {
+        warn(where() + ": material library " + library +
+             ": not a regular file; its materials are uncoloured");
         continue;
       }
       readMtl(library, materials_, textures_);

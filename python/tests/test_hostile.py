@@ -358,13 +358,18 @@ def test_build_takes_an_input_named_like_an_option(tmp_path, monkeypatch):
     assert summary["depth"] == 4 and svodag.open("x.svdag").voxel_count == summary["voxels"]
 
 
-def test_a_progress_callback_that_raises_stops_the_build_and_keeps_its_work(tmp_path):
+def test_a_progress_callback_that_raises_stops_the_build_and_keeps_its_work(tmp_path, monkeypatch):
+    # The build is held at its first journaled tile, so it is still running
+    # (its work directory made) when the callback raises on the tiles stage.
     def fail(event):
-        raise ValueError("from the callback")
+        if event.get("stage") == "tiles":
+            raise ValueError("from the callback")
 
     out = tmp_path / "x.svdag"
+    monkeypatch.setenv("SVODAG_CRASH_AT", "tile-journaled:1:stop")
     with pytest.raises(ValueError, match="from the callback"):
         svodag.build(meshes()[0], out, depth=8, progress=fail)
+    monkeypatch.delenv("SVODAG_CRASH_AT")
     assert not out.exists() and os.path.isdir(str(out) + ".work")
     assert svodag.build(meshes()[0], out, depth=8)["depth"] == 8  # and the same call continues
 
