@@ -39,8 +39,10 @@ for side in old new; do
 done
 compile ab_main.o "$top/bench/voxelize/ab/ab_main.cpp" -I"$top"
 wait
-c++ "${objects[@]}" -o "$work/voxelize_ab" -L"$build/formats" -L"$build/core" \
-  -Wl,-rpath,"$build/formats:$build/core" -lsvodag_formats -lsvodag_core -lgmpxx -lmpfr -lgmp -pthread
+# The new side's voxelizer also calls the colour sums (pipeline/voxel_colour.*),
+# which the pipeline library holds; its own copies of the files above lose to these objects.
+c++ "${objects[@]}" -o "$work/voxelize_ab" -L"$build/formats" -L"$build/core" -L"$build/pipeline" \
+  -Wl,-rpath,"$build/formats:$build/core:$build/pipeline" -lsvodag_pipeline -lsvodag_formats -lsvodag_core -lgmpxx -lmpfr -lgmp -pthread
 # The instructions first: a change that only moves code between files or
 # reformats it should leave the compiled functions as they were.
 for src in "${sources[@]}"; do
