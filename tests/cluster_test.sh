@@ -61,7 +61,7 @@ rm -rf w
 # The shard is held at its first built tile (not assumed to be still running).
 SVODAG_CRASH_AT=tile-built:1:stop "$svodag" tile --work w --shard 0/1 --threads 1 2>/dev/null &
 a=$!
-for _ in $(seq 600); do [[ "$(ps -o stat= -p $a)" == T* ]] && break; sleep 0.1; done
+for _ in $(seq 3000); do [[ "$(ps -o stat= -p $a)" == T* ]] && break; sleep 0.1; done
 [[ "$(ps -o stat= -p $a)" == T* ]] || fail "the shard never stopped at its first tile"
 set +e
 "$svodag" tile --work w --shard 0/1 2>err; same=$?

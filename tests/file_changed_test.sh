@@ -12,17 +12,6 @@ mesh=$3
 name=file_changed_test
 # work, the server pid, cleanup, fail, code, expect
 source "$(dirname "$0")/serve_lib.sh"
-# Until PID stops itself at its stop point (state T in /proc/PID/stat).
-wait_stopped() {
-  for _ in $(seq 1200); do
-    local state
-    state=$(sed 's/.*) //' "/proc/$1/stat" 2>/dev/null | cut -d' ' -f1) || fail "process $1 ended before its stop point"
-    [ "$state" = T ] && return 0
-    sleep 0.05
-  done
-  fail "process $1 never reached its stop point"
-}
-
 # --- the build: the mesh cut short while the scan reads it ---------------------------
 cp "$mesh" "$work/scan.ply"
 SVODAG_CRASH_AT=file-mapped:1:stop "$svodag" build "$work/scan.ply" -o "$work/out.svdag" --depth 7 2>"$work/build.err" &
@@ -44,35 +33,19 @@ mkdir -p "$root"
 "$svodag" build "$mesh" -o "$root/keep.svdag" --depth 7 2>/dev/null
 cp "$root/keep.svdag" "$root/cut.svdag"
 cp "$root/keep.svdag" "$root/traced.svdag"
-start_server() { # STOP_AT
-  SVODAG_CRASH_AT=$1:stop setsid "$serve" --root "$root" --port 0 --timeout 5 >"$work/serve.out" 2>"$work/serve.err" &
-  pid=$!
-  port=
-  for _ in $(seq 100); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
-    [ -n "$port" ] && break
-    sleep 0.1
-  done
-  [ -n "$port" ] || fail "the server did not start"
-  base="http://127.0.0.1:$port"
-}
+# A server on $root whose first pass at STOP_AT (NAME:N) stops it or its child.
+start_held() { SVODAG_CRASH_AT=$1:stop start_server --root "$root" --timeout 5; }
 status() { curl -s -o "$work/body" -w '%{http_code}' "$base$1"; }
 
 # held_request STOP_AT PATH FILE [renderer]: GET PATH on a server held at
 # STOP_AT (or its preview's renderer, a child, held there), FILE cut short
 # meanwhile; the request must fail with 500 and say why.
 held_request() {
-  start_server "$1"
+  start_held "$1"
   status "$2" >"$work/code" &
   local curl_pid=$! held=$pid
   if [ "${4:-}" = renderer ]; then
-    held=
-    for _ in $(seq 600); do
-      held=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
-      [ -n "$held" ] && break
-      sleep 0.05
-    done
-    [ -n "$held" ] || fail "the server started no renderer"
+    held=$(server_child "$curl_pid")
   fi
   wait_stopped "$held"
   truncate -s 4096 "$3"
@@ -98,7 +71,7 @@ held_request preview-traced:1 /v1/dags/traced/preview.png "$root/traced.svdag" r
 [ "$(status /v1/dags)" = 200 ] || fail "the listing after the preview: $(cat "$work/body")"
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
-start_server none:1
+start_held none:1
 [ "$(status /v1/dags/keep/preview.png)" = 200 ] || fail "another DAG's preview: $(cat "$work/body")"
 kill -0 "$pid" || fail "the server died"
 echo "file_changed_test: ok"

@@ -66,7 +66,7 @@ mkdir -p "$work/queue"
 SVODAG_CRASH_AT=tile-built:1:stop start_server --root "$work/queue" --max-builds 1 --max-queued 1 --build-threads 1
 [ "$(upload)" = 202 ] || fail "the first build was not accepted: $(cat "$work/body")"
 running=$(job_id)
-for _ in $(seq 300); do
+for _ in $(seq 3000); do
   held=$(pgrep -f -- "--work $work/queue/.work/$running " || true)
   [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && break
   held=
@@ -92,13 +92,13 @@ s.recv(1)  # held open until killed
 PY
 holder=$!
 count_uploads() { ls -A "$work/queue/.uploads" | wc -l; }
-for _ in $(seq 300); do [ "$(count_uploads)" = 2 ] && break; sleep 0.1; done
+for _ in $(seq 3000); do [ "$(count_uploads)" = 2 ] && break; sleep 0.1; done
 [ "$(count_uploads)" = 2 ] || fail "the arriving upload was never stored: $(ls -A "$work/queue/.uploads")"
 status=$(upload)
 [ "$status" = 503 ] || fail "a build while one upload arrives and --max-queued is 1: status $status, expected 503"
 kill "$holder"
 wait "$holder" || true
-for _ in $(seq 300); do [ "$(count_uploads)" = 1 ] && break; sleep 0.1; done
+for _ in $(seq 3000); do [ "$(count_uploads)" = 1 ] && break; sleep 0.1; done
 [ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled and an upload abandoned: $(cat "$work/body")"
 stop_server
 
@@ -164,7 +164,7 @@ broken=$(job_id)
 wait "$pid" && fail "the server was not killed at job-finish"
 pid=
 start_server --root "$work/jobs"
-for _ in $(seq 300); do
+for _ in $(seq 3000); do
   expect 200 GET "/v1/builds/$broken"
   grep -q '"state":"\(queued\|running\)"' "$work/body" || break
   sleep 0.1

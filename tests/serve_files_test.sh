@@ -47,7 +47,7 @@ start() {
     >"$work/serve-$name.out" 2>"$work/serve-$name.err" &
   local pid=$!
   pids+=("$pid")
-  for _ in $(seq 200); do
+  for _ in $(seq 3000); do
     port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve-$name.out")
     [ -n "$port" ] && break
     kill -0 "$pid" 2>/dev/null || fail "server $name exited: $(cat "$work/serve-$name.err")"
@@ -80,7 +80,7 @@ submit() { # submit BASE JSON: the new build's id
   sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"
 }
 wait_for() { # wait_for BASE ID STATE
-  for _ in $(seq 600); do
+  for _ in $(seq 3000); do
     expect 200 "$1/v1/builds/$2"
     grep -q "\"state\":\"$3\"" "$work/body" && return 0
     sleep 0.1

@@ -39,19 +39,6 @@ for id in "${!fault[@]}"; do
   done
 done
 
-start_server() {
-  setsid "$serve" --root "$root" --port 0 >"$work/serve.out" 2>"$work/serve.err" &
-  pid=$!
-  port=
-  for _ in $(seq 100); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
-    [ -n "$port" ] && break
-    kill -0 "$pid" 2>/dev/null || fail "the server died while starting"
-    sleep 0.1
-  done
-  [ -n "$port" ] || fail "the server did not start"
-  base="http://127.0.0.1:$port"
-}
 # expect STATUS PATH: the body in $work/body
 expect() {
   local got
@@ -65,7 +52,7 @@ alive() {
 
 # Twice: the crash came back at every restart.
 for run in 1 2; do
-  start_server
+  start_server --root "$root"
   expect 200 /v1/dags
   grep -q '"id":"good"' "$work/body" || fail "run $run: the good DAG is not listed: $(cat "$work/body")"
   for id in "${!fault[@]}"; do

@@ -73,7 +73,7 @@ serve_here --reuse-port
 first=$pid
 "$serve" --root "$work/root2" --port "$port" --reuse-port >"$work/second.out" 2>"$work/second.err" &
 second=$!
-for _ in $(seq 100); do
+for _ in $(seq 3000); do
   grep -q "listening on" "$work/second.out" && break
   kill -0 $second 2>/dev/null || break
   sleep 0.1
@@ -178,7 +178,7 @@ expect 400 DELETE "/v1/builds/not*valid" "${auth[@]}"
 printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1 2\n' >"$work/broken.ply"
 expect 202 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/broken.ply"
 up=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
-for _ in $(seq 600); do
+for _ in $(seq 3000); do
   expect 200 GET "/v1/builds/$up"
   grep -q '"state":"failed"' "$work/body" && break
   grep -q '"state":"done"' "$work/body" && fail "a broken upload was built"

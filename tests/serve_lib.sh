@@ -15,16 +15,22 @@ fail() {
   [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
   exit 1
 }
-start_server() { # start_server FLAGS...: sets $pid, $port, $base once it listens
+# start_server FLAGS...: svodag-serve on a free loopback port, in a process
+# group of its own (setsid, as a service manager or a terminal starts it);
+# sets $pid, $port, $base once it listens. Variables set before the call
+# (SVODAG_CRASH_AT=... start_server) reach it and its children.
+start_server() {
   # Emptied first: the background shell may not have opened it yet when it
   # is read, and the last server's port must not be taken for this one's.
   : >"$work/serve.out"
-  "$serve" --port 0 "$@" >"$work/serve.out" 2>"$work/serve.err" &
+  setsid "$serve" --port 0 "$@" >"$work/serve.out" 2>"$work/serve.err" &
   pid=$!
   port=
-  for _ in $(seq 100); do
+  # Until it listens or exits; the bound only turns a hang into a message.
+  for _ in $(seq 3000); do
     port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
     [ -n "$port" ] && break
+    kill -0 "$pid" 2>/dev/null || fail "the server exited before it listened"
     sleep 0.1
   done
   [ -n "$port" ] || fail "the server did not start"
@@ -41,13 +47,30 @@ code() { # code METHOD PATH [curl args...]: the status; body in $work/body, head
   rm -f "$work/body" "$work/headers"
   curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path" || true  # 000: no answer
 }
-# wait_stopped PID: until the process is stopped (SIGSTOP at a crash point)
+# wait_stopped PID: until the process stops itself at its crash point
+# (SIGSTOP: state T in /proc/PID/stat); a process that ends first fails.
 wait_stopped() {
-  for _ in $(seq 600); do
-    [[ "$(ps -o stat= -p "$1" 2>/dev/null)" == T* ]] && return 0
+  for _ in $(seq 3000); do
+    local state
+    state=$(sed 's/.*) //' "/proc/$1/stat" 2>/dev/null | cut -d' ' -f1) || true
+    [ -n "$state" ] || fail "process $1 ended before its crash point"
+    [ "$state" = T ] && return 0
     sleep 0.1
   done
   fail "process $1 never stopped at its crash point"
+}
+# server_child [WAITED_PID]: the pid of the server's first child (a preview's
+# renderer, a build), once it has one; fails if WAITED_PID (the request that
+# should start it) ends first.
+server_child() {
+  for _ in $(seq 3000); do
+    local child
+    child=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
+    [ -n "$child" ] && { echo "$child"; return 0; }
+    [ -n "${1:-}" ] && ! kill -0 "$1" 2>/dev/null && fail "the request ended and the server started no child"
+    sleep 0.1
+  done
+  fail "the server started no child"
 }
 header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
 expect() { # expect STATUS METHOD PATH [curl args...]

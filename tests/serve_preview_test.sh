@@ -15,16 +15,6 @@ mesh=$3
 name=serve_preview_test
 source "$(dirname "$0")/serve_lib.sh"
 
-# renderer: the pid of the server's child (the preview being rendered)
-renderer() {
-  local child=
-  for _ in $(seq 600); do
-    child=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
-    [ -n "$child" ] && { echo "$child"; return 0; }
-    sleep 0.1
-  done
-  fail "the server started no renderer"
-}
 # hostile FILE: every child reference of every interior level set to
 # 0xFFFFFFFF in place (same inode, same size; checksums left as they were)
 hostile() {
@@ -71,7 +61,7 @@ cp "$root/keep.svdag" "$root/big.svdag"
 SVODAG_CRASH_AT=preview-traced:1:stop start_server --root "$root"
 code GET "$(preview moved 64)" >"$work/held-status" &
 fetcher=$!
-child=$(renderer)
+child=$(server_child "$fetcher")
 wait_stopped "$child"
 hostile "$root/moved.svdag"
 kill -CONT "$child"
@@ -84,7 +74,7 @@ alive
 # Another DAG's preview on the same server (its renderer held and let go).
 code GET "$(preview keep 65)" >"$work/held-status" &
 fetcher=$!
-child=$(renderer)
+child=$(server_child "$fetcher")
 wait_stopped "$child"
 kill -CONT "$child"
 wait "$fetcher"

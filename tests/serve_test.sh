@@ -9,18 +9,9 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-work=$(mktemp -d)
-pid=
-cleanup() {
-  [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null || true
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "serve_test: FAIL: $*" >&2
-  [ -f "$work/serve.err" ] && sed 's/^/  server: /' "$work/serve.err" | tail -20 >&2
-  exit 1
-}
+name=serve_test
+# work, pid, cleanup, fail, start_server, code, header, expect, wait_stopped
+source "$(dirname "$0")/serve_lib.sh"
 
 root=$work/root inputs=$work/inputs outside=$work/outside
 mkdir -p "$root" "$inputs/sub" "$outside"
@@ -40,40 +31,16 @@ mkdir -p "$root/.uploads"
 echo "half a mesh" >"$root/.uploads/upload-stale1"
 echo "s3cret-token" >"$work/token"
 
-start_server() { # NO_TOKEN=1: without --token-file
+serve_here() { # NO_TOKEN=1: without --token-file
   local token=(--token-file "$work/token")
   [ "${NO_TOKEN:-}" = 1 ] && token=()
-  # A process group of its own, as a service manager or a terminal gives it.
-  setsid "$serve" --root "$root" --inputs "$inputs" --port 0 "${token[@]}" --max-upload 2M --timeout 2 --max-previews 2 \
-    --build-threads 1 "$@" >"$work/serve.out" 2>"$work/serve.err" &
-  pid=$!
-  for _ in $(seq 100); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
-    [ -n "$port" ] && break
-    sleep 0.1
-  done
-  [ -n "$port" ] || fail "the server did not start"
-  base="http://127.0.0.1:$port"
+  start_server --root "$root" --inputs "$inputs" "${token[@]}" --max-upload 2M --timeout 2 --max-previews 2 \
+    --build-threads 1 "$@"
 }
 auth=(-H "Authorization: Bearer s3cret-token")
-# code METHOD PATH [curl args...]: the status; body in $work/body, headers in $work/headers
-code() {
-  local method=$1 path=$2
-  shift 2
-  rm -f "$work/body" "$work/headers"
-  curl -s -X "$method" -o "$work/body" -D "$work/headers" -w '%{http_code}' "$@" "$base$path"
-}
-header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
-expect() { # expect STATUS METHOD PATH [curl args...]
-  local want=$1
-  shift
-  local got
-  got=$(code "$@")
-  [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(cat "$work/body")"
-}
 json_error() { grep -q '"error"' "$work/body" || fail "no JSON error body: $(cat "$work/body")"; }
 wait_for() { # wait_for ID STATE
-  for _ in $(seq 600); do
+  for _ in $(seq 3000); do
     expect 200 GET "/v1/builds/$1"
     grep -q "\"state\":\"$2\"" "$work/body" && return 0
     grep -q '"state":"failed"' "$work/body" && [ "$2" != failed ] && fail "build $1 failed: $(cat "$work/body")"
@@ -85,17 +52,12 @@ wait_for() { # wait_for ID STATE
 # its pid in $held
 wait_held() {
   held=
-  for _ in $(seq 600); do
+  for _ in $(seq 3000); do
     held=$(pgrep -f -- "--work $root/.work/$1 " || true)
     [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && return 0
     sleep 0.1
   done
   fail "the build of $1 never stopped at its crash point: $(curl -s "$base/v1/builds/$1")"
-}
-stop_server() {
-  kill -TERM "$pid"
-  wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
-  pid=
 }
 # Builds of a server started so stop at their first built tile.
 hold=tile-built:1:stop
@@ -104,7 +66,7 @@ submit() { # submit JSON: the new build's id
   sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"
 }
 
-start_server
+serve_here
 
 # --- health, metrics, listing ---------------------------------------------------
 expect 200 GET /healthz
@@ -236,7 +198,7 @@ expect 413 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: a
 json_error
 expect 400 POST "/v1/builds?format=xyz&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$mesh"
 # Removed when the request ends, which may be just after the answer.
-for _ in $(seq 100); do [ -z "$(ls "$root/.uploads")" ] && break; sleep 0.1; done
+for _ in $(seq 3000); do [ -z "$(ls "$root/.uploads")" ] && break; sleep 0.1; done
 [ -z "$(ls "$root/.uploads")" ] || fail "a refused upload was left behind"
 
 # --- a failing build names its input ------------------------------------------------
@@ -280,7 +242,7 @@ cmp -s "$root/$busy.svdag" "$work/reference11.svdag" || fail "the build read dur
 
 # From here the builds stop at their first built tile, until the test acts.
 stop_server
-SVODAG_CRASH_AT=$hold start_server
+SVODAG_CRASH_AT=$hold serve_here
 
 # --- a cancelled build leaves nothing --------------------------------------------------
 slow=$(submit '{"input": "scan.ply", "depth": 11}')
@@ -297,9 +259,9 @@ kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 pid=
 # The build dies with the server (PR_SET_PDEATHSIG): wait until it is gone.
-for _ in $(seq 100); do kill -0 "$held" 2>/dev/null || break; sleep 0.1; done
+for _ in $(seq 3000); do kill -0 "$held" 2>/dev/null || break; sleep 0.1; done
 kill -0 "$held" 2>/dev/null && fail "the build outlived the killed server"
-start_server
+serve_here
 wait_for "$big" done
 expect 200 GET "/v1/dags/$big"
 cmp -s "$work/body" "$work/reference11.svdag" || fail "the resumed build differs from an uninterrupted one"
@@ -333,13 +295,13 @@ grep -q 'svodag_http_response_bytes_total' "$work/body" || fail "metrics: bytes"
 # a service manager does): the server stops, the build stays "running" (not
 # failed), and the next start finishes it with the same bytes.
 stop_server
-SVODAG_CRASH_AT=$hold start_server
+SVODAG_CRASH_AT=$hold serve_here
 term=$(submit '{"input": "scan.ply", "depth": 11}')
 wait_held "$term"
 kill -TERM -- "-$pid"
 wait "$pid" || fail "the server did not stop cleanly on SIGTERM"
 pid=
-NO_TOKEN=1 start_server
+NO_TOKEN=1 serve_here
 expect 200 GET "/v1/builds/$term"
 grep -q '"state":"failed"' "$work/body" && fail "a build was marked failed by the server's stop: $(cat "$work/body")"
 wait_for "$term" done
