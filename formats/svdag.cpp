@@ -474,6 +474,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
                                          std::to_string(levels.size()) + " levels");
   if (levels[0].nodes == 0)
     throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
+  if (!write.colourLevels.empty())
+    throw Error(ErrorKind::Usage, path + ": colour attributes are not written yet");
   if (!transform.isValid())
     throw Error(ErrorKind::Usage,
                 path + ": the world transform is not finite or voxel size not positive");

@@ -87,6 +87,16 @@ struct LevelSource {
   uint64_t nodes = 0;
 };
 
+// The colours of one octree level (0 = the root cell .. depth = the voxels),
+// in the Morton order of the level's occupied cells: one 3-byte sRGB triple
+// (formats/mesh/surface_colour.h's Srgb8) per cell, in memory or in a file
+// of raw triples. What the build hands the writer (docs/colour.md).
+struct ColourLevelSource {
+  std::span<const uint8_t> bytes;  // used when `file` is empty
+  std::string file;
+  uint64_t cells = 0;
+};
+
 // Writes a .svdag atomically from levels that the caller vouches are a
 // minimal canonical DAG of `voxelCount` voxels (the merge builds them so;
 // `svodag verify` checks it). The bytes are those writeSvdag gives for the
@@ -101,6 +111,11 @@ struct WriteOptions {
   // 0: version 1, plain levels; 8 or 48: version 2, compact levels of that
   // group, given as bytes (writeCompactSvdag in formats/compact.h).
   int symmetryGroup = 0;
+  // Empty, or depth + 1 levels of colours: written as the colour attribute
+  // (docs/format.md, section 16) with each channel within `colourMaxError`
+  // of these values (0: lossless).
+  std::vector<ColourLevelSource> colourLevels;
+  int colourMaxError = 0;
 };
 uint64_t writeSvdagLevels(const std::string& path, int depth,
                           const std::vector<LevelSource>& levels, const WorldTransform& transform,

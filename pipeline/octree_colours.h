@@ -11,11 +11,10 @@
 
 #include "core/octree_index.h"
 #include "core/voxel_set.h"
+#include "formats/mesh/surface_colour.h"
 #include "pipeline/voxel_colour.h"
 
 namespace svodag {
-
-using Srgb8 = std::array<uint8_t, 3>;
 
 // Each voxel's mean colour in the set's canonical (Morton) order, 16-bit
 // linear; `known` 0 where no sum names the voxel. Sums of cells outside the

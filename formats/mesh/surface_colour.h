@@ -12,6 +12,7 @@
 namespace svodag {
 
 using LinearRgb = std::array<float, 3>;  // linear light, each channel in [0, 1]
+using Srgb8 = std::array<uint8_t, 3>;    // 8-bit sRGB codes: how colours are stored and shown
 
 // The sRGB transfer function and its inverse (IEC 61966-2-1), on [0, 1].
 float srgbToLinear(float encoded);
