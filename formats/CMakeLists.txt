@@ -4,6 +4,7 @@
 # is in svodag_vdb below. The fuzz target compiles the .svdag reader's own
 # sources with clang (tests/fuzz/CMakeLists.txt).
 add_library(svodag_formats
+  colour_attribute.cpp
   compact.cpp
   encodings.cpp
   file_io.cpp

@@ -17,6 +17,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
@@ -32,14 +33,64 @@ namespace {
   throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
 }
 
-std::string sectionName(uint32_t index, int depth) {
+// One entry of the section table as the depth and the attributes fix it
+// (docs/format.md, sections 4 and 13).
+struct ExpectedSection {
+  uint32_t kind = 0;
+  uint32_t level = 0;
+};
+
+// Version 1, or version 2 without attributes: the levels, then the
+// metadata. With colour (version 2, section 16): the directory, then per
+// DAG level l its level section, its count section (1 <= l <= depth-3) and
+// the colour of the octree levels its masks give (l = 0: levels 0 and 1;
+// the leaf level: depth-1 and depth; else l+1), then the metadata. So a
+// prefix that ends with level l's sections holds levels 0..l coloured.
+std::vector<ExpectedSection> expectedLayout(int depth, bool colour, uint32_t interiorKind,
+                                            uint32_t leafKind) {
+  std::vector<ExpectedSection> out;
+  if (colour) out.push_back({colourfile::kDirectory, 0});
   const int leafLevel = depth - 2;
+  for (int l = 0; l <= leafLevel; ++l) {
+    out.push_back({l < leafLevel ? interiorKind : leafKind, uint32_t(l)});
+    if (!colour) continue;
+    if (l >= 1 && l <= depth - 3) out.push_back({colourfile::kCounts, uint32_t(l)});
+    const int first = l == 0 ? 0 : l + 1, last = l == leafLevel ? depth : l + 1;
+    for (int k = first; k <= last; ++k) out.push_back({colourfile::kData, uint32_t(k)});
+  }
+  out.push_back({kMetadata, 0});
+  return out;
+}
+
+// The section count of a file with colour.
+uint32_t colourSectionCount(int depth) {
+  return uint32_t(expectedLayout(depth, true, kInteriorLevel, kLeafLevel).size());
+}
+
+std::string sectionName(uint32_t index, const ExpectedSection& e) {
   std::string s = "section " + std::to_string(index);
-  if (static_cast<int>(index) < leafLevel)
-    return s + " (interior level " + std::to_string(index) + ")";
-  if (static_cast<int>(index) == leafLevel)
-    return s + " (leaf level " + std::to_string(index) + ")";
-  return s + " (metadata)";
+  const std::string level = std::to_string(e.level);
+  switch (e.kind) {
+    case kInteriorLevel:
+    case kCompactInteriorLevel:
+      return s + " (interior level " + level + ")";
+    case kLeafLevel:
+    case kCompactLeafLevel:
+      return s + " (leaf level " + level + ")";
+    case colourfile::kDirectory:
+      return s + " (attribute directory)";
+    case colourfile::kCounts:
+      return s + " (colour counts of level " + level + ")";
+    case colourfile::kData:
+      return s + " (colour level " + level + ")";
+    default:
+      return s + " (metadata)";
+  }
+}
+
+bool isLevelKind(uint32_t kind) {
+  return kind == kInteriorLevel || kind == kLeafLevel || kind == kCompactInteriorLevel ||
+         kind == kCompactLeafLevel;
 }
 
 template <class T>
@@ -191,6 +242,55 @@ uint64_t voxelsOf(const SymDag& dag) {
 }
 }  // namespace
 
+namespace {
+// The directory (one attribute, `colour`, in this version) and the colour
+// sections, after the levels they count are validated.
+std::shared_ptr<const ColourAttribute> parseColour(
+    const DagView& dag, const std::vector<NodeStarts>& starts,
+    const std::vector<std::span<const uint8_t>>& sections, const std::vector<SectionEntry>& table,
+    uint32_t directoryEntry, const std::vector<uint32_t>& countEntry,
+    const std::vector<uint32_t>& dataEntry, const std::string& name) {
+  const std::span<const uint8_t> dir = sections[directoryEntry];
+  const std::string where = "attribute directory";
+  if (dir.size() != 8 + sizeof(colourfile::DirectoryEntry))
+    fail(name, where,
+         "section of " + std::to_string(dir.size()) +
+             " bytes where one attribute (colour) takes 72 (this reader knows one attribute)");
+  uint32_t count, zero;
+  std::memcpy(&count, dir.data(), 4);
+  std::memcpy(&zero, dir.data() + 4, 4);
+  if (count != 1 || zero != 0 || table[directoryEntry].itemCount != 1)
+    fail(name, where,
+         "names " + std::to_string(count) + " attributes (item count " +
+             std::to_string(table[directoryEntry].itemCount) + ", word 1 " + std::to_string(zero) +
+             ") where 1 (colour) with a zero word is expected");
+  colourfile::DirectoryEntry entry;
+  std::memcpy(&entry, dir.data() + 8, sizeof entry);
+  const char expectedName[32] = "colour";
+  if (std::memcmp(entry.name, expectedName, sizeof expectedName) != 0)
+    fail(name, where, "attribute 0 is not named 'colour' (NUL-padded to 32 bytes)");
+  if (entry.type != colourfile::kTypeRgb8)
+    fail(name, where, "colour has type " + std::to_string(entry.type) + " where 1 (RGB8) is expected");
+  const bool lossless = entry.encoding == colourfile::kLossless && entry.maxError == 0;
+  const bool bounded = entry.encoding == colourfile::kBoundedError && entry.maxError >= 1 &&
+                       entry.maxError <= uint32_t(colourfile::kMaxError);
+  if (!lossless && !bounded)
+    fail(name, where,
+         "colour encoding " + std::to_string(entry.encoding) + " with error " +
+             std::to_string(entry.maxError) + " is neither 1 (lossless, error 0) nor 2 (error 1.." +
+             std::to_string(colourfile::kMaxError) + ")");
+  for (uint8_t b : entry.reserved)
+    if (b != 0) fail(name, where, "reserved bytes of attribute 0 are not zero");
+  std::vector<std::span<const uint8_t>> counts(countEntry.size()), data;
+  std::vector<uint64_t> items;
+  for (size_t l = 1; l < countEntry.size(); ++l)
+    if (countEntry[l]) counts[l] = sections[countEntry[l]];
+  for (uint32_t i : dataEntry) data.push_back(sections[i]), items.push_back(table[i].itemCount);
+  return std::make_shared<const ColourAttribute>(ColourAttribute::parse(
+      dag, starts, dir.subspan(8), counts, data, items, name));
+}
+}  // namespace
+
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
                          bool expandCompact) {
   // Sections are read in place as u32 and u64 arrays.
@@ -215,7 +315,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     fail(name, "header",
          "unknown version " + std::to_string(header.version) + " (this reader knows versions " +
              std::to_string(kVersion) + " and " + std::to_string(kVersionCompact) + ")");
-  const bool compactLevels = header.version == kVersionCompact;
+  const bool version2 = header.version == kVersionCompact;
   if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
     fail(name, "header", "checksum mismatch: the header is corrupt");
   if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
@@ -229,11 +329,16 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   if (!out.transform.isValid())
     fail(name, "header", "world transform is not finite or voxel size is not positive");
   const uint32_t levelCount = depth - 1;
-  if (header.sectionCount != levelCount + 1)
+  // Colour: version 2 with the one section count its layout gives.
+  const bool colour = version2 && header.sectionCount == colourSectionCount(depth);
+  const bool compactLevels = version2 && !colour;
+  if (header.sectionCount != levelCount + 1 && !colour)
     fail(name, "header",
          std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) +
              " needs " + std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) +
-             " levels and metadata)");
+             " levels and metadata)" +
+             (version2 ? ", or " + std::to_string(colourSectionCount(depth)) + " with colour"
+                            : ""));
   const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
   if (bytes.size() < kTableOffset + tableBytes)
     fail(name, "section table",
@@ -244,20 +349,30 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 
   std::vector<SectionEntry> table(header.sectionCount);
   std::memcpy(table.data(), bytes.data() + kTableOffset, tableBytes);
+  // A colour file's levels are plain (kinds 1 and 2, section 13); compact
+  // levels with colour are not read yet.
+  const std::vector<ExpectedSection> layout =
+      compactLevels && !colour
+          ? expectedLayout(depth, false, kCompactInteriorLevel, kCompactLeafLevel)
+          : expectedLayout(depth, colour, kInteriorLevel, kLeafLevel);
   std::vector<std::span<const uint8_t>> sections;
+  // Where each kind of section sits in the table.
+  std::vector<uint32_t> levelEntry, countEntry(levelCount, 0), dataEntry(size_t(depth) + 1, 0);
+  uint32_t metadataEntry = 0, directoryEntry = 0;
   uint64_t previousEnd = kTableOffset + tableBytes;
   for (uint32_t i = 0; i < header.sectionCount; ++i) {
     const SectionEntry& e = table[i];
-    const std::string where = sectionName(i, depth);
-    uint32_t expectedKind = i + 1 < levelCount    ? kInteriorLevel
-                            : i + 1 == levelCount ? kLeafLevel
-                                                  : kMetadata;
-    if (compactLevels && expectedKind != kMetadata)
-      expectedKind = expectedKind == kInteriorLevel ? kCompactInteriorLevel : kCompactLeafLevel;
-    if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
+    const ExpectedSection& expected = layout[i];
+    const uint32_t expectedKind = expected.kind;
+    const std::string where = sectionName(i, expected);
+    if (e.kind != expectedKind || e.level != expected.level)
       fail(name, where,
            "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) + " where kind " +
-               std::to_string(expectedKind) + " is expected (levels root first, then metadata)");
+               std::to_string(expectedKind) +
+               (colour ? " level " + std::to_string(expected.level) +
+                             " is expected (the directory, then each level with its colour, then "
+                             "metadata)"
+                       : " is expected (levels root first, then metadata)"));
     // Sections follow each other with the least padding that aligns them, and
     // the padding is zero: every byte of a valid file is checked.
     const uint64_t expectedOffset =
@@ -276,9 +391,10 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
            "file is truncated: the section of " + std::to_string(e.length) +
                " bytes starts at byte " + std::to_string(e.offset) + " of a " +
                std::to_string(bytes.size()) + "-byte file");
-    if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
+    if (isLevelKind(expectedKind) && e.length == 0) fail(name, where, "the level is empty");
     const uint64_t unit = expectedKind == kInteriorLevel                                    ? 4
                           : expectedKind == kLeafLevel || expectedKind == kCompactLeafLevel ? 8
+                          : expectedKind == colourfile::kDirectory                          ? 8
                                                                                             : 1;
     if (expectedKind == kMetadata && e.itemCount != e.length)
       fail(name, where,
@@ -293,6 +409,11 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     auto section = bytes.subspan(e.offset, e.length);
     if (checksum(section) != e.checksum)
       fail(name, where, "checksum mismatch: the section is corrupt");
+    if (isLevelKind(expectedKind)) levelEntry.push_back(i);
+    if (expectedKind == kMetadata) metadataEntry = i;
+    if (expectedKind == colourfile::kDirectory) directoryEntry = i;
+    if (expectedKind == colourfile::kCounts) countEntry[expected.level] = i;
+    if (expectedKind == colourfile::kData) dataEntry[expected.level] = i;
     sections.push_back(section);
     previousEnd = e.offset + e.length;
   }
@@ -303,10 +424,12 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
 
   out.dag.depth = depth;
   std::optional<uint64_t> compactVoxels;  // counted on the reduced DAG when it is not expanded
+  std::vector<NodeStarts> starts;         // of the plain interior levels
   if (compactLevels) {
-    std::vector<std::span<const uint8_t>> levels(sections.begin(), sections.begin() + levelCount);
+    std::vector<std::span<const uint8_t>> levels;
+    for (uint32_t l = 0; l < levelCount; ++l) levels.push_back(sections[levelEntry[l]]);
     std::vector<uint64_t> nodes;
-    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[l].itemCount);
+    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[levelEntry[l]].itemCount);
     if (expandCompact) {
       out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
       out.dag = out.decoded->view();
@@ -318,11 +441,11 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     out.compactLevels = levels;
   } else {
     // Structure of every level: node headers, node counts, then the references.
-    std::vector<NodeStarts> starts(levelCount - 1);
+    starts.resize(levelCount - 1);
     for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(l, depth);
-      std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[l].data()),
-                                      sections[l].size() / 4);
+      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
+      std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[levelEntry[l]].data()),
+                                      sections[levelEntry[l]].size() / 4);
       starts[l].assign((words.size() + 63) / 64, 0);
       uint64_t nodes = 0;
       for (size_t at = 0; at < words.size(); ++nodes) {
@@ -343,28 +466,28 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
         starts[l][at >> 6] |= uint64_t{1} << (at & 63);
         at += length;
       }
-      if (nodes != table[l].itemCount)
+      if (nodes != table[levelEntry[l]].itemCount)
         fail(name, where,
              "holds " + std::to_string(nodes) + " nodes, the section table says " +
-                 std::to_string(table[l].itemCount));
+                 std::to_string(table[levelEntry[l]].itemCount));
       if (l == 0 && nodes != 1)
         fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
       out.dag.interior.push_back(words);
     }
     {
       const uint32_t l = levelCount - 1;
-      const std::string where = sectionName(l, depth);
+      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
       out.dag.leaves = std::span<const uint64_t>(
-          reinterpret_cast<const uint64_t*>(sections[l].data()), sections[l].size() / 8);
-      if (out.dag.leaves.size() != table[l].itemCount)
+          reinterpret_cast<const uint64_t*>(sections[levelEntry[l]].data()), sections[levelEntry[l]].size() / 8);
+      if (out.dag.leaves.size() != table[levelEntry[l]].itemCount)
         fail(name, where,
              "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
-                 std::to_string(table[l].itemCount));
+                 std::to_string(table[levelEntry[l]].itemCount));
       for (size_t i = 0; i < out.dag.leaves.size(); ++i)
         if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
     }
     for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(l, depth);
+      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
       const bool childIsLeaf = l + 2 == levelCount;
       const uint64_t childSize =
           childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
@@ -388,17 +511,18 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
       }
     }
   }
+  if (colour) out.colour = parseColour(out.dag, starts, sections, table, directoryEntry, countEntry, dataEntry, name);
   out.voxelCount = compactVoxels ? *compactVoxels : countTree(out.dag).voxels;
   if (out.voxelCount != header.voxelCount)
     fail(name, "header",
          "voxel count " + std::to_string(header.voxelCount) + " differs from the " +
              std::to_string(out.voxelCount) + " voxels the levels hold");
 
-  auto meta = sections.back();
+  auto meta = sections[metadataEntry];
   out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
   if (const std::string fault = metadataFault(out.metadataJson); !fault.empty())
-    fail(name, sectionName(levelCount, depth), fault);
-  for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[l].checksum);
+    fail(name, sectionName(metadataEntry, layout[metadataEntry]), fault);
+  for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[levelEntry[l]].checksum);
   out.fileBytes = bytes.size();
   out.headerChecksum = header.headerChecksum;
   return out;
@@ -464,6 +588,76 @@ uint64_t writeSvdag(const std::string& path, const DagView& dag, const WorldTran
                           write);
 }
 
+namespace {
+
+// A level given as a file, mapped for the colour counts (which need the
+// DAG's structure) and read again when copied.
+struct MappedLevel {
+  FileMapping mapping;
+  std::span<const uint8_t> bytes;
+};
+
+std::span<const uint8_t> levelBytes(const LevelSource& level, std::vector<MappedLevel>& mapped) {
+  if (level.file.empty()) return level.bytes;
+  struct stat st {};
+  const int fd = openRegularFile(level.file, st);
+  MappedLevel m;
+  try {
+    m.mapping = FileMapping(fd, uint64_t(st.st_size), level.file);
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);
+  m.bytes = {m.mapping.data(), size_t(m.mapping.size())};
+  mapped.push_back(std::move(m));
+  return mapped.back().bytes;
+}
+
+// The values of one colour level, from memory or from a file of raw triples.
+ColourValueSource colourValues(const ColourLevelSource& level, int k, const std::string& path,
+                               std::shared_ptr<int>& fd) {
+  ColourValueSource source;
+  source.count = level.cells;
+  auto at = std::make_shared<uint64_t>(0);
+  source.rewind = [at] { *at = 0; };
+  if (level.file.empty()) {
+    if (level.bytes.size() != level.cells * 3)
+      throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " has " +
+                                           std::to_string(level.bytes.size()) + " bytes for " +
+                                           std::to_string(level.cells) + " cells");
+    const auto bytes = level.bytes;
+    source.next = [at, bytes](std::span<Srgb8> out) {
+      const size_t n = std::min<uint64_t>(out.size(), bytes.size() / 3 - *at);
+      std::memcpy(out.data(), bytes.data() + 3 * *at, 3 * n);
+      *at += n;
+      return n;
+    };
+    return source;
+  }
+  struct stat st {};
+  const int descriptor = openRegularFile(level.file, st);
+  fd = std::shared_ptr<int>(new int(descriptor), [](int* d) {
+    ::close(*d);
+    delete d;
+  });
+  if (uint64_t(st.st_size) != level.cells * 3)
+    throw Error(ErrorKind::Io, level.file + ": " + std::to_string(st.st_size) + " bytes where " +
+                                   std::to_string(level.cells) + " colours take " +
+                                   std::to_string(level.cells * 3));
+  const std::string file = level.file;
+  const uint64_t cells = level.cells;
+  source.next = [at, descriptor, file, cells](std::span<Srgb8> out) {
+    const size_t n = std::min<uint64_t>(out.size(), cells - *at);
+    if (n) readExactlyAt(descriptor, file, out.data(), 3 * n, 3 * *at);
+    *at += n;
+    return n;
+  };
+  return source;
+}
+
+}  // namespace
+
 uint64_t writeSvdagLevels(const std::string& path, int depth,
                           const std::vector<LevelSource>& levels, const WorldTransform& transform,
                           uint64_t voxelCount, const std::string& metadataJson,
@@ -474,8 +668,16 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
                                          std::to_string(levels.size()) + " levels");
   if (levels[0].nodes == 0)
     throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
-  if (!write.colourLevels.empty())
-    throw Error(ErrorKind::Usage, path + ": colour attributes are not written yet");
+  const bool colour = !write.colourLevels.empty();
+  if (colour && write.symmetryGroup)
+    throw Error(ErrorKind::Usage, path + ": colour with compact levels is not written yet");
+  if (colour && write.colourLevels.size() != size_t(depth) + 1)
+    throw Error(ErrorKind::Internal, path + ": " + std::to_string(write.colourLevels.size()) +
+                                         " colour levels for depth " + std::to_string(depth) +
+                                         " (depth + 1 are needed)");
+  if (colour && (write.colourMaxError < 0 || write.colourMaxError > colourfile::kMaxError))
+    throw Error(ErrorKind::Usage, path + ": colour error " + std::to_string(write.colourMaxError) +
+                                      " outside [0, " + std::to_string(colourfile::kMaxError) + "]");
   if (!transform.isValid())
     throw Error(ErrorKind::Usage,
                 path + ": the world transform is not finite or voxel size not positive");
@@ -483,69 +685,121 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     throw Error(ErrorKind::Internal,
                 path + ": refusing to write metadata the reader would refuse: " + fault);
 
+  // Colour: the counts of every level, from the DAG (before anything is written).
+  std::vector<MappedLevel> mapped;
+  CellCounts cellCounts;
+  if (colour) {
+    mapped.reserve(levels.size());
+    DagView dag;
+    dag.depth = depth;
+    for (size_t l = 0; l < levels.size(); ++l) {
+      const auto bytes = levelBytes(levels[l], mapped);
+      if (l + 1 < levels.size())
+        dag.interior.push_back({reinterpret_cast<const uint32_t*>(bytes.data()), bytes.size() / 4});
+      else
+        dag.leaves = {reinterpret_cast<const uint64_t*>(bytes.data()), bytes.size() / 8};
+    }
+    cellCounts = countCells(dag);
+    for (int k = 0; k <= depth; ++k)
+      if (write.colourLevels[size_t(k)].cells != cellCounts.totals[size_t(k)])
+        throw Error(ErrorKind::Internal,
+                    path + ": colour level " + std::to_string(k) + " gives " +
+                        std::to_string(write.colourLevels[size_t(k)].cells) +
+                        " colours, the level has " + std::to_string(cellCounts.totals[size_t(k)]) +
+                        " cells");
+  }
+
   FileHeader header{};
   std::memcpy(header.magic, kMagic, sizeof kMagic);
-  header.version = write.symmetryGroup ? kVersionCompact : kVersion;
+  header.version = write.symmetryGroup || colour ? kVersionCompact : kVersion;
   header.depth = static_cast<uint32_t>(depth);
-  header.sectionCount = static_cast<uint32_t>(levels.size() + 1);
   for (int a = 0; a < 3; ++a) header.origin[a] = transform.origin[a];
   header.voxelSize = transform.voxelSize;
   header.voxelCount = voxelCount;
+  const std::vector<ExpectedSection> layout =
+      expectedLayout(depth, colour, write.symmetryGroup ? kCompactInteriorLevel : kInteriorLevel,
+                     write.symmetryGroup ? kCompactLeafLevel : kLeafLevel);
+  header.sectionCount = static_cast<uint32_t>(layout.size());
 
-  std::vector<SectionEntry> table(levels.size() + 1);
-  uint64_t offset = kTableOffset + table.size() * sizeof(SectionEntry);
-  for (size_t i = 0; i < table.size(); ++i) {
-    const bool isMeta = i == levels.size();
-    const bool isLeaf = i + 1 == levels.size();
-    offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
-    table[i].kind = isMeta ? kMetadata : isLeaf ? kLeafLevel : kInteriorLevel;
-    if (write.symmetryGroup && !isMeta)
-      table[i].kind = isLeaf ? kCompactLeafLevel : kCompactInteriorLevel;
-    table[i].level = isMeta ? 0 : static_cast<uint32_t>(i);
-    table[i].offset = offset;
-    if (isMeta) {
-      table[i].length = table[i].itemCount = metadataJson.size();
-      table[i].checksum = checksum(asBytes(std::span<const char>(metadataJson)));
-    } else if (levels[i].file.empty()) {
-      table[i].length = levels[i].bytes.size();
-      table[i].itemCount = levels[i].nodes;
-      table[i].checksum = checksum(levels[i].bytes);
-    } else {
-      // Its size now; its checksum while it is copied (read once).
-      std::error_code error;
-      table[i].length = std::filesystem::file_size(levels[i].file, error);
-      if (error)
-        throw Error(ErrorKind::Io, levels[i].file + ": cannot read its size: " + error.message());
-      table[i].itemCount = levels[i].nodes;
-    }
-    if (!isMeta && table[i].length % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
-      throw Error(ErrorKind::Internal,
-                  path + ": level " + std::to_string(i) + " is not a whole number of words");
-    offset += table[i].length;
-  }
-
-  // The header and table go in last, over zeros, once every checksum is known.
+  // Sections are written in table order; the header and table go in last,
+  // over zeros, once every checksum is known.
+  std::vector<SectionEntry> table(layout.size());
   AtomicFileWriter out(path, write.flushToDisk);
   out.padTo(kTableOffset + table.size() * sizeof(SectionEntry));
   std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
                                                                         XXH3_freeState);
-  for (size_t i = 0; i < table.size(); ++i) {
-    out.padTo(table[i].offset);
-    if (i == levels.size()) {
-      out.write(metadataJson.data(), metadataJson.size());
-    } else if (levels[i].file.empty()) {
-      out.write(levels[i].bytes.data(), levels[i].bytes.size());
-    } else {
-      XXH3_64bits_reset(state.get());
-      const uint64_t copied = readFileInChunks(levels[i].file, [&](const char* data, size_t bytes) {
-        XXH3_64bits_update(state.get(), data, bytes);
-        out.write(data, bytes);
-      });
-      if (copied != table[i].length)
-        throw Error(ErrorKind::Io, levels[i].file + ": changed while it was copied");
-      table[i].checksum = XXH3_64bits_digest(state.get());
-    }
+  uint64_t offset = out.written();
+  auto begin = [&](size_t i) {
+    offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
+    table[i].kind = layout[i].kind;
+    table[i].level = layout[i].level;
+    table[i].offset = offset;
+    out.padTo(offset);
+  };
+  auto put = [&](size_t i, std::span<const uint8_t> bytes, uint64_t items) {
+    begin(i);
+    table[i].length = bytes.size();
+    table[i].itemCount = items;
+    table[i].checksum = checksum(bytes);
+    out.write(bytes.data(), bytes.size());
+    offset += bytes.size();
     if (write.afterSection) write.afterSection();
+  };
+  for (size_t i = 0; i < layout.size(); ++i) {
+    const uint32_t kind = layout[i].kind;
+    const uint32_t level = layout[i].level;
+    if (kind == kMetadata) {
+      put(i, asBytes(std::span<const char>(metadataJson)), metadataJson.size());
+    } else if (kind == colourfile::kDirectory) {
+      std::vector<uint8_t> dir(8 + sizeof(colourfile::DirectoryEntry), 0);
+      dir[0] = 1;  // one attribute
+      colourfile::DirectoryEntry entry{};
+      std::memcpy(entry.name, "colour", 6);
+      entry.type = colourfile::kTypeRgb8;
+      entry.encoding = write.colourMaxError ? colourfile::kBoundedError : colourfile::kLossless;
+      entry.maxError = uint32_t(write.colourMaxError);
+      std::memcpy(dir.data() + 8, &entry, sizeof entry);
+      put(i, dir, 1);
+    } else if (kind == colourfile::kCounts) {
+      const std::vector<uint8_t> bytes = encodeCounts(cellCounts, int(level));
+      put(i, bytes, levels[level].nodes);
+    } else if (kind == colourfile::kData) {
+      std::shared_ptr<int> fd;
+      const std::vector<uint8_t> bytes = encodeColourLevel(
+          colourValues(write.colourLevels[level], int(level), path, fd), write.colourMaxError);
+      put(i, bytes, write.colourLevels[level].cells);
+    } else if (levels[level].file.empty()) {
+      const bool isLeaf = level + 1 == levels.size();
+      if (levels[level].bytes.size() % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
+        throw Error(ErrorKind::Internal,
+                    path + ": level " + std::to_string(level) + " is not a whole number of words");
+      put(i, levels[level].bytes, levels[level].nodes);
+    } else {
+      // Its size now; its checksum while it is copied (read once).
+      const bool isLeaf = level + 1 == levels.size();
+      std::error_code error;
+      const uint64_t length = std::filesystem::file_size(levels[level].file, error);
+      if (error)
+        throw Error(ErrorKind::Io,
+                    levels[level].file + ": cannot read its size: " + error.message());
+      if (length % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
+        throw Error(ErrorKind::Internal,
+                    path + ": level " + std::to_string(level) + " is not a whole number of words");
+      begin(i);
+      table[i].length = length;
+      table[i].itemCount = levels[level].nodes;
+      XXH3_64bits_reset(state.get());
+      const uint64_t copied =
+          readFileInChunks(levels[level].file, [&](const char* data, size_t bytes) {
+            XXH3_64bits_update(state.get(), data, bytes);
+            out.write(data, bytes);
+          });
+      if (copied != length)
+        throw Error(ErrorKind::Io, levels[level].file + ": changed while it was copied");
+      table[i].checksum = XXH3_64bits_digest(state.get());
+      offset += length;
+      if (write.afterSection) write.afterSection();
+    }
   }
   header.tableChecksum = XXH3_64bits(table.data(), table.size() * sizeof(SectionEntry));
   header.headerChecksum = XXH3_64bits(&header, offsetof(FileHeader, headerChecksum));

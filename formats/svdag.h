@@ -17,6 +17,8 @@
 
 namespace svodag {
 
+class ColourAttribute;  // formats/colour_attribute.h
+
 struct SvdagContents {
   DagView dag;  // views into the bytes that were parsed
   WorldTransform transform;
@@ -35,6 +37,9 @@ struct SvdagContents {
   // A version-2 file's compact level sections, root first, leaves last
   // (validated): what render/compact_trace.h traces in place. Empty for version 1.
   std::vector<std::span<const uint8_t>> compactLevels;
+  // The colour attribute (docs/format.md, section 16), validated; null when
+  // the file has none. Views the file's bytes, as `dag` does.
+  std::shared_ptr<const ColourAttribute> colour;
 };
 
 // Empty when `text` may be a .svdag's metadata (docs/format.md, section 6):

@@ -1,0 +1,594 @@
+#include "formats/colour_attribute.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+
+#include "core/error.h"
+
+namespace svodag {
+
+using namespace colourfile;
+
+namespace {
+
+// Bits, least significant first in each byte (the compact levels' order).
+class BitWriter {
+ public:
+  explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
+  void put(uint64_t value, int width) {
+    while (width > 0) {
+      if (used_ == 0) out_.push_back(0);
+      const int take = std::min(width, 8 - used_);
+      out_.back() |= uint8_t((value & ((uint64_t{1} << take) - 1)) << used_);
+      value >>= take;
+      width -= take;
+      used_ = (used_ + take) & 7;
+    }
+  }
+
+ private:
+  std::vector<uint8_t>& out_;
+  int used_ = 0;  // bits of the last byte in use
+};
+
+// `width` (<= 64) bits from bit `bit` of `bytes`; the caller has checked that they lie inside.
+uint64_t readBits(std::span<const uint8_t> bytes, uint64_t bit, int width) {
+  if (width <= 56 && (bit >> 3) + 8 <= bytes.size()) {
+    uint64_t word;
+    std::memcpy(&word, bytes.data() + (bit >> 3), 8);
+    return word >> (bit & 7) & ((uint64_t{1} << width) - 1);
+  }
+  uint64_t value = 0;
+  int got = 0;
+  while (got < width) {
+    const int used = int(bit & 7);
+    const int take = std::min(width - got, 8 - used);
+    value |= uint64_t(bytes[bit >> 3] >> used & ((1u << take) - 1)) << got;
+    got += take;
+    bit += uint64_t(take);
+  }
+  return value;
+}
+
+uint64_t readU64(std::span<const uint8_t> bytes, uint64_t at) {
+  uint64_t v;
+  std::memcpy(&v, bytes.data() + at, 8);
+  return v;
+}
+uint32_t readU32(std::span<const uint8_t> bytes, uint64_t at) {
+  uint32_t v;
+  std::memcpy(&v, bytes.data() + at, 4);
+  return v;
+}
+
+int stepOf(int maxError) { return 2 * maxError + 1; }
+
+// One block's coding: per channel the least value and the width of the
+// quantised residuals (v - base) / step.
+struct BlockCode {
+  std::array<uint8_t, 3> base{};
+  std::array<int, 3> width{};
+};
+
+BlockCode codeBlock(std::span<const Srgb8> values, int step) {
+  BlockCode code;
+  for (int c = 0; c < 3; ++c) {
+    uint8_t lo = 255, hi = 0;
+    for (const Srgb8& v : values) lo = std::min(lo, v[size_t(c)]), hi = std::max(hi, v[size_t(c)]);
+    code.base[size_t(c)] = lo;
+    code.width[size_t(c)] = std::bit_width(unsigned((hi - lo) / step));
+  }
+  return code;
+}
+
+uint64_t blockBits(const BlockCode& code, uint64_t values) {
+  return kBlockHeaderBits + values * uint64_t(code.width[0] + code.width[1] + code.width[2]);
+}
+
+uint8_t decodeChannel(int base, uint64_t q, int maxError) {
+  return uint8_t(std::min<uint64_t>(
+      255, uint64_t(base) + q * uint64_t(stepOf(maxError)) + uint64_t(maxError)));
+}
+
+// Fills `buffer` from the source until it is full or the source ends.
+size_t fill(const ColourValueSource& source, std::span<Srgb8> buffer) {
+  size_t got = 0;
+  while (got < buffer.size()) {
+    const size_t n = source.next(buffer.subspan(got));
+    if (n == 0) break;
+    got += n;
+  }
+  return got;
+}
+
+constexpr size_t kChunk = size_t{1} << 16;  // values read at a time: a multiple of every block
+
+[[noreturn]] void fail(const std::string& name, const std::string& where,
+                       const std::string& fault) {
+  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
+}
+
+uint64_t groupsOf(uint64_t values, int blockLog2) {
+  const uint64_t blocks = (values + (uint64_t{1} << blockLog2) - 1) >> blockLog2;
+  return (blocks + kBlocksPerGroup - 1) / kBlocksPerGroup;
+}
+
+}  // namespace
+
+CellCounts countCells(const DagView& dag) {
+  CellCounts out;
+  out.depth = dag.depth;
+  const int depth = dag.depth;
+  const int brickLevel = depth - 2;
+  out.perLevel.resize(size_t(brickLevel));
+  // below[k - (l+1)]: per node of level l+1 (indexed by reference), the cells of level k.
+  // Bricks: levels depth-2 (1), depth-1 (octants), depth (voxels).
+  std::vector<std::vector<uint64_t>> below(3);
+  for (uint64_t mask : dag.leaves) {
+    uint64_t octants = 0;
+    for (int o = 0; o < 8; ++o) octants += (mask >> (8 * o) & 0xff) != 0;
+    below[0].push_back(1);
+    below[1].push_back(octants);
+    below[2].push_back(uint64_t(std::popcount(mask)));
+  }
+  for (int l = brickLevel - 1; l >= 0; --l) {
+    const auto words = dag.interior[size_t(l)];
+    const int n = depth - l + 1;  // levels l .. depth
+    std::vector<std::vector<uint64_t>> here(static_cast<size_t>(n),
+                                            std::vector<uint64_t>(words.size(), 0));
+    std::vector<uint64_t>& stored = out.perLevel[size_t(l)];
+    for (size_t at = 0; at < words.size();) {
+      const uint32_t mask = childMaskOf(words[at]);
+      const int children = std::popcount(mask);
+      std::vector<uint64_t> sums(size_t(n), 0);
+      sums[0] = 1;
+      for (int c = 0; c < children; ++c) {
+        const uint32_t ref = words[at + 1 + size_t(c)];
+        for (int k = 1; k < n; ++k) sums[size_t(k)] += below[size_t(k - 1)][ref];
+      }
+      // Indexed by word offset for the level above; stored per node.
+      for (int k = 0; k < n; ++k) here[size_t(k)][at] = sums[size_t(k)];
+      if (l > 0)
+        for (int k = 2; k < n; ++k) stored.push_back(sums[size_t(k)]);
+      at += 1 + size_t(children);
+    }
+    if (l == 0)
+      for (int k = 0; k < n; ++k)
+        out.totals.push_back(here[size_t(k)].empty() ? 0 : here[size_t(k)][0]);
+    below = std::move(here);
+  }
+  return out;
+}
+
+std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level) {
+  const int n = counts.countedLevels(level);
+  const std::vector<uint64_t>& values = counts.perLevel[size_t(level)];
+  std::vector<uint8_t> widths(size_t(n), 1);
+  for (size_t i = 0; i < values.size(); ++i)
+    widths[i % size_t(n)] =
+        std::max<uint8_t>(widths[i % size_t(n)], uint8_t(std::bit_width(values[i])));
+  std::vector<uint8_t> out(8 + (size_t(n) + 7) / 8 * 8, 0);
+  const uint32_t first = uint32_t(level + 2), levels = uint32_t(n);
+  std::memcpy(out.data(), &first, 4);
+  std::memcpy(out.data() + 4, &levels, 4);
+  std::copy(widths.begin(), widths.end(), out.begin() + 8);
+  BitWriter bits(out);
+  for (size_t i = 0; i < values.size(); ++i) bits.put(values[i], widths[i % size_t(n)]);
+  return out;
+}
+
+std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxError) {
+  if (maxError < 0 || maxError > kMaxError)
+    throw Error(ErrorKind::Usage, "colour error " + std::to_string(maxError) + " outside [0, " +
+                                      std::to_string(kMaxError) + "]");
+  const int step = stepOf(maxError);
+  std::vector<Srgb8> buffer(kChunk);
+  // Pass 1: the bits of each block size; the least section wins (ties: the smaller block).
+  std::array<uint64_t, kMaxBlockLog2 + 1> bits{};
+  values.rewind();
+  uint64_t seen = 0;
+  for (size_t n; (n = fill(values, buffer)) > 0; seen += n)
+    for (int b = kMinBlockLog2; b <= kMaxBlockLog2; ++b)
+      for (size_t at = 0; at < n; at += size_t{1} << b) {
+        const auto block =
+            std::span<const Srgb8>(buffer).subspan(at, std::min(size_t{1} << b, n - at));
+        bits[size_t(b)] += blockBits(codeBlock(block, step), block.size());
+      }
+  if (seen != values.count)
+    throw Error(ErrorKind::Internal, "colour level of " + std::to_string(values.count) +
+                                         " cells gave " + std::to_string(seen) + " values");
+  int best = kMinBlockLog2;
+  uint64_t bestBytes = UINT64_MAX;
+  for (int b = kMinBlockLog2; b <= kMaxBlockLog2; ++b) {
+    const uint64_t bytes = 8 * groupsOf(seen, b) + (bits[size_t(b)] + 7) / 8;
+    if (bytes < bestBytes) best = b, bestBytes = bytes;
+  }
+  // Pass 2: the blocks, and the bit offset of each group of them.
+  const size_t blockValues = size_t{1} << best;
+  const uint64_t groups = groupsOf(seen, best);
+  std::vector<uint8_t> out(8 + 8 * groups, 0);
+  out[0] = uint8_t(best);
+  out[1] = uint8_t(maxError ? kBoundedError : kLossless);
+  out[2] = uint8_t(maxError);
+  const size_t streamStart = out.size();
+  BitWriter writer(out);
+  uint64_t bitAt = 0, block = 0;
+  values.rewind();
+  for (size_t n; (n = fill(values, buffer)) > 0;)
+    for (size_t at = 0; at < n; at += blockValues, ++block) {
+      if (block % kBlocksPerGroup == 0)
+        std::memcpy(out.data() + 8 + 8 * (block / kBlocksPerGroup), &bitAt, 8);
+      const auto cells = std::span<const Srgb8>(buffer).subspan(at, std::min(blockValues, n - at));
+      const BlockCode code = codeBlock(cells, step);
+      for (int c = 0; c < 3; ++c) writer.put(code.base[size_t(c)], 8);
+      for (int c = 0; c < 3; ++c) writer.put(uint64_t(code.width[size_t(c)]), 4);
+      for (const Srgb8& v : cells)
+        for (int c = 0; c < 3; ++c)
+          writer.put(uint64_t((v[size_t(c)] - code.base[size_t(c)]) / step), code.width[size_t(c)]);
+      bitAt += blockBits(code, cells.size());
+    }
+  if (out.size() != streamStart + (bitAt + 7) / 8 || out.size() != 8 + bestBytes)
+    throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");
+  return out;
+}
+
+std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxError) {
+  size_t at = 0;
+  ColourValueSource source;
+  source.count = values.size();
+  source.rewind = [&] { at = 0; };
+  source.next = [&](std::span<Srgb8> out) {
+    const size_t n = std::min(out.size(), values.size() - at);
+    std::copy_n(values.begin() + ptrdiff_t(at), n, out.begin());
+    at += n;
+    return n;
+  };
+  return encodeColourLevel(source, maxError);
+}
+
+ColourAttribute ColourAttribute::parse(const DagView& dag,
+                                       const std::vector<std::vector<uint64_t>>& nodeStarts,
+                                       std::span<const uint8_t> directoryEntry,
+                                       const std::vector<std::span<const uint8_t>>& countSections,
+                                       const std::vector<std::span<const uint8_t>>& dataSections,
+                                       const std::vector<uint64_t>& dataItemCounts,
+                                       const std::string& name) {
+  ColourAttribute a;
+  a.dag_ = dag;
+  const int depth = dag.depth;
+  DirectoryEntry entry;
+  std::memcpy(&entry, directoryEntry.data(), sizeof entry);
+  a.encoding_ = entry.encoding;
+  a.maxError_ = int(entry.maxError);
+  a.bytes_ = directoryEntry.size();
+  const CellCounts counts = countCells(dag);
+  a.totals_ = counts.totals;
+
+  // Counts: header, widths (the least that hold each level's largest), values, zero bits.
+  a.counts_.resize(size_t(depth - 2));
+  a.countWidths_.resize(size_t(depth - 2));
+  a.countRecordBits_.resize(size_t(depth - 2), 0);
+  for (int l = 1; l <= depth - 3; ++l) {
+    const std::string where = "colour counts of level " + std::to_string(l);
+    const std::span<const uint8_t> s = countSections[size_t(l)];
+    const int n = counts.countedLevels(l);
+    const uint64_t headerBytes = 8 + (uint64_t(n) + 7) / 8 * 8;
+    if (s.size() < headerBytes)
+      fail(name, where,
+           "section of " + std::to_string(s.size()) + " bytes is shorter than its " +
+               std::to_string(headerBytes) + "-byte header");
+    if (readU32(s, 0) != uint32_t(l + 2) || readU32(s, 4) != uint32_t(n))
+      fail(name, where,
+           "header names levels " + std::to_string(readU32(s, 0)) + " (" +
+               std::to_string(readU32(s, 4)) + " of them) where " + std::to_string(l + 2) + " (" +
+               std::to_string(n) + ") are expected");
+    const std::vector<uint64_t>& values = counts.perLevel[size_t(l)];
+    std::vector<uint8_t> widths(size_t(n), 1);
+    for (size_t i = 0; i < values.size(); ++i)
+      widths[i % size_t(n)] =
+          std::max<uint8_t>(widths[i % size_t(n)], uint8_t(std::bit_width(values[i])));
+    for (int k = 0; k < n; ++k)
+      if (s[8 + size_t(k)] != widths[size_t(k)])
+        fail(name, where,
+             "width of level " + std::to_string(l + 2 + k) + " is " +
+                 std::to_string(s[8 + size_t(k)]) + " bits where the largest count needs " +
+                 std::to_string(widths[size_t(k)]));
+    for (uint64_t at = 8 + uint64_t(n); at < headerBytes; ++at)
+      if (s[at] != 0) fail(name, where, "header byte " + std::to_string(at) + " is not zero");
+    uint64_t record = 0;
+    for (uint8_t w : widths) record += w;
+    const uint64_t nodes = values.size() / uint64_t(n);
+    const uint64_t length = headerBytes + (nodes * record + 7) / 8;
+    if (s.size() != length)
+      fail(name, where,
+           "section of " + std::to_string(s.size()) + " bytes where " + std::to_string(nodes) +
+               " nodes of " + std::to_string(record) + " bits need " + std::to_string(length));
+    const auto stream = s.subspan(headerBytes);
+    uint64_t bit = 0;
+    for (uint64_t i = 0; i < values.size(); ++i) {
+      const int w = widths[i % uint64_t(n)];
+      const uint64_t got = readBits(stream, bit, w);
+      if (got != values[i])
+        fail(name, where,
+             "node " + std::to_string(i / uint64_t(n)) + ": count of level " +
+                 std::to_string(l + 2 + int(i % uint64_t(n))) + " cells is " + std::to_string(got) +
+                 ", the levels hold " + std::to_string(values[i]));
+      bit += uint64_t(w);
+    }
+    if (bit % 8 && readBits(stream, bit, int(8 - bit % 8)) != 0)
+      fail(name, where, "padding bits after the last count are not zero");
+    a.counts_[size_t(l)] = stream;
+    a.countWidths_[size_t(l)] = widths;
+    a.countRecordBits_[size_t(l)] = record;
+    a.bytes_ += s.size();
+  }
+
+  // Node ranks of each interior level, from its node starts.
+  for (const auto& starts : nodeStarts) {
+    std::vector<uint64_t> before(starts.size() + 1, 0);
+    for (size_t i = 0; i < starts.size(); ++i)
+      before[i + 1] = before[i] + uint64_t(std::popcount(starts[i]));
+    a.startsBefore_.push_back(std::move(before));
+    a.starts_.push_back(starts);
+  }
+
+  // Data: one section per level k, every block checked to be the one the values give.
+  const int step = stepOf(a.maxError_);
+  for (int k = 0; k <= depth; ++k) {
+    const std::string where = "colour level " + std::to_string(k);
+    const std::span<const uint8_t> s = dataSections[size_t(k)];
+    const uint64_t values = counts.totals[size_t(k)];
+    if (dataItemCounts[size_t(k)] != values)
+      fail(name, where,
+           "holds " + std::to_string(dataItemCounts[size_t(k)]) + " values, the level has " +
+               std::to_string(values) + " cells");
+    if (s.size() < 8)
+      fail(name, where, "section of " + std::to_string(s.size()) + " bytes has no header");
+    const int blockLog2 = s[0];
+    if (blockLog2 < kMinBlockLog2 || blockLog2 > kMaxBlockLog2)
+      fail(name, where, "block of 2^" + std::to_string(blockLog2) + " values outside [2^4, 2^7]");
+    if (s[1] != a.encoding_ || s[2] != a.maxError_)
+      fail(name, where,
+           "encoding " + std::to_string(s[1]) + " with error " + std::to_string(s[2]) +
+               " where the directory says " + std::to_string(a.encoding_) + " with " +
+               std::to_string(a.maxError_));
+    for (int at = 3; at < 8; ++at)
+      if (s[size_t(at)] != 0)
+        fail(name, where, "header byte " + std::to_string(at) + " is not zero");
+    const uint64_t blockValues = uint64_t{1} << blockLog2;
+    const uint64_t blocks = (values + blockValues - 1) >> blockLog2;
+    const uint64_t groups = groupsOf(values, blockLog2);
+    // Before any block is read: the least bytes those blocks can take (a
+    // small file cannot claim a huge level).
+    if ((s.size() - 8) / 8 < groups || (s.size() - 8 - 8 * groups) * 8 / kBlockHeaderBits < blocks)
+      fail(name, where,
+           "section of " + std::to_string(s.size()) + " bytes is too short for " +
+               std::to_string(blocks) + " blocks");
+    const auto stream = s.subspan(8 + 8 * groups);
+    const uint64_t streamBits = stream.size() * 8;
+    uint64_t bit = 0;
+    for (uint64_t b = 0; b < blocks; ++b) {
+      const std::string blockName = "block " + std::to_string(b);
+      if (b % kBlocksPerGroup == 0 && readU64(s, 8 + 8 * (b / kBlocksPerGroup)) != bit)
+        fail(name, where,
+             "group " + std::to_string(b / kBlocksPerGroup) + " starts at bit " +
+                 std::to_string(readU64(s, 8 + 8 * (b / kBlocksPerGroup))) +
+                 " where its blocks put it at " + std::to_string(bit));
+      if (streamBits - bit < kBlockHeaderBits)
+        fail(name, where, blockName + " runs past the end of the section");
+      std::array<int, 3> base{}, width{};
+      for (int c = 0; c < 3; ++c) base[size_t(c)] = int(readBits(stream, bit + 8 * uint64_t(c), 8));
+      for (int c = 0; c < 3; ++c)
+        width[size_t(c)] = int(readBits(stream, bit + 24 + 4 * uint64_t(c), 4));
+      bit += kBlockHeaderBits;
+      const uint64_t n = std::min(blockValues, values - b * blockValues);
+      for (int c = 0; c < 3; ++c)
+        if (width[size_t(c)] > int(std::bit_width(unsigned((255 - base[size_t(c)]) / step))))
+          fail(name, where,
+               blockName + ": channel " + std::to_string(c) + " width " +
+                   std::to_string(width[size_t(c)]) + " is wider than base " +
+                   std::to_string(base[size_t(c)]) + " leaves room for");
+      const uint64_t record = uint64_t(width[0] + width[1] + width[2]);
+      if (record > 0 && (streamBits - bit) / record < n)
+        fail(name, where, blockName + " runs past the end of the section");
+      std::array<uint64_t, 3> lo{UINT64_MAX, UINT64_MAX, UINT64_MAX}, hi{0, 0, 0};
+      for (uint64_t i = 0; i < n; ++i)
+        for (int c = 0; c < 3; ++c) {
+          const uint64_t q = readBits(stream, bit, width[size_t(c)]);
+          bit += uint64_t(width[size_t(c)]);
+          lo[size_t(c)] = std::min(lo[size_t(c)], q);
+          hi[size_t(c)] = std::max(hi[size_t(c)], q);
+          if (uint64_t(base[size_t(c)]) + q * uint64_t(step) > 255)
+            fail(name, where,
+                 blockName + ": value " + std::to_string(i) + " channel " + std::to_string(c) +
+                     " is out of range (" + std::to_string(base[size_t(c)]) + " + " +
+                     std::to_string(q) + " x " + std::to_string(step) + " > 255)");
+        }
+      for (int c = 0; c < 3; ++c)
+        if (lo[size_t(c)] != 0 || int(std::bit_width(hi[size_t(c)])) != width[size_t(c)])
+          fail(name, where,
+               blockName + ": channel " + std::to_string(c) +
+                   " is not coded from its least value in the least width");
+    }
+    if ((bit + 7) / 8 != stream.size())
+      fail(name, where,
+           "section of " + std::to_string(s.size()) + " bytes where its blocks end at byte " +
+               std::to_string(8 + 8 * groups + (bit + 7) / 8));
+    if (bit % 8 && readBits(stream, bit, int(8 - bit % 8)) != 0)
+      fail(name, where, "padding bits after the last block are not zero");
+    a.data_.push_back({s, blockLog2, groups});
+    a.bytes_ += s.size();
+  }
+  return a;
+}
+
+uint64_t ColourAttribute::nodeIndex(int level, uint32_t word) const {
+  const auto& starts = starts_[size_t(level)];
+  return startsBefore_[size_t(level)][word >> 6] +
+         uint64_t(std::popcount(starts[word >> 6] & ((uint64_t{1} << (word & 63)) - 1)));
+}
+
+// The cells of level k below the node `ref` references in level `childLevel`.
+uint64_t ColourAttribute::countBelow(int childLevel, uint32_t ref, int k) const {
+  if (k == childLevel) return 1;
+  const int brickLevel = dag_.depth - 2;
+  if (childLevel == brickLevel) {
+    const uint64_t mask = dag_.leaves[ref];
+    if (k == dag_.depth) return uint64_t(std::popcount(mask));
+    uint64_t octants = 0;
+    for (int o = 0; o < 8; ++o) octants += (mask >> (8 * o) & 0xff) != 0;
+    return octants;
+  }
+  if (k == childLevel + 1)
+    return uint64_t(std::popcount(childMaskOf(dag_.interior[size_t(childLevel)][ref])));
+  const auto& widths = countWidths_[size_t(childLevel)];
+  uint64_t bit = nodeIndex(childLevel, ref) * countRecordBits_[size_t(childLevel)];
+  for (int i = 0; i < k - childLevel - 2; ++i) bit += widths[size_t(i)];
+  return readBits(counts_[size_t(childLevel)], bit, widths[size_t(k - childLevel - 2)]);
+}
+
+std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const {
+  const int depth = dag_.depth;
+  if (level < 0 || level > depth) return std::nullopt;
+  const uint32_t size = uint32_t{1} << level;
+  if (cell.x >= size || cell.y >= size || cell.z >= size) return std::nullopt;
+  auto octantAt = [&](int step) {
+    const int bit = level - 1 - step;
+    return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
+  };
+  const int brickLevel = depth - 2;
+  uint64_t index = 0;
+  uint32_t ref = 0;
+  for (int l = 0; l < std::min(level, brickLevel); ++l) {
+    const auto words = dag_.interior[size_t(l)];
+    const uint32_t mask = childMaskOf(words[ref]);
+    const int octant = octantAt(l);
+    if (!(mask >> octant & 1)) return std::nullopt;
+    const int slot = std::popcount(mask & ((1u << octant) - 1));
+    for (int c = 0; c < slot; ++c) index += countBelow(l + 1, words[ref + 1 + size_t(c)], level);
+    ref = words[ref + 1 + size_t(slot)];
+  }
+  if (level <= brickLevel) return index;
+  const uint64_t mask = dag_.leaves[ref];
+  const int octant = octantAt(brickLevel);
+  if ((mask >> (8 * octant) & 0xff) == 0) return std::nullopt;
+  if (level == brickLevel + 1) {
+    for (int o = 0; o < octant; ++o) index += (mask >> (8 * o) & 0xff) != 0;
+    return index;
+  }
+  const int bit = 8 * octant + octantAt(brickLevel + 1);
+  if (!(mask >> bit & 1)) return std::nullopt;
+  return index + uint64_t(std::popcount(mask & ((uint64_t{1} << bit) - 1)));
+}
+
+std::optional<Srgb8> ColourAttribute::colourAt(int level, VoxelCoord cell) const {
+  const std::optional<uint64_t> r = rank(level, cell);
+  if (!r) return std::nullopt;
+  return value(level, *r);
+}
+
+Srgb8 ColourAttribute::value(int level, uint64_t index) const {
+  const Data& d = data_[size_t(level)];
+  const auto stream = d.section.subspan(8 + 8 * d.groups);
+  const uint64_t block = index >> d.blockLog2;
+  uint64_t bit = readU64(d.section, 8 + 8 * (block / kBlocksPerGroup));
+  const uint64_t blockValues = uint64_t{1} << d.blockLog2;
+  // Blocks before it in its group are full (only the last block is short).
+  for (uint64_t b = block / kBlocksPerGroup * kBlocksPerGroup; b < block; ++b) {
+    const uint64_t widths = readBits(stream, bit + 24, 12);
+    bit += kBlockHeaderBits + blockValues * ((widths & 15) + (widths >> 4 & 15) + (widths >> 8));
+  }
+  const uint64_t header = readBits(stream, bit, kBlockHeaderBits);
+  const int width[3] = {int(header >> 24 & 15), int(header >> 28 & 15), int(header >> 32 & 15)};
+  bit += kBlockHeaderBits + (index & (blockValues - 1)) * uint64_t(width[0] + width[1] + width[2]);
+  Srgb8 out;
+  for (int c = 0; c < 3; ++c) {
+    const uint64_t q = readBits(stream, bit, width[c]);
+    bit += uint64_t(width[c]);
+    out[size_t(c)] = decodeChannel(int(header >> (8 * c) & 255), q, maxError_);
+  }
+  return out;
+}
+
+std::vector<Srgb8> ColourAttribute::levelColours(int level) const {
+  const Data& d = data_[size_t(level)];
+  const auto stream = d.section.subspan(8 + 8 * d.groups);
+  const uint64_t n = totals_[size_t(level)];
+  const uint64_t blockValues = uint64_t{1} << d.blockLog2;
+  std::vector<Srgb8> out;
+  out.reserve(n);
+  uint64_t bit = 0;
+  for (uint64_t first = 0; first < n; first += blockValues) {
+    const uint64_t header = readBits(stream, bit, kBlockHeaderBits);
+    bit += kBlockHeaderBits;
+    const int width[3] = {int(header >> 24 & 15), int(header >> 28 & 15), int(header >> 32 & 15)};
+    for (uint64_t i = first; i < std::min(n, first + blockValues); ++i) {
+      Srgb8 v;
+      for (int c = 0; c < 3; ++c) {
+        v[size_t(c)] =
+            decodeChannel(int(header >> (8 * c) & 255), readBits(stream, bit, width[c]), maxError_);
+        bit += uint64_t(width[c]);
+      }
+      out.push_back(v);
+    }
+  }
+  return out;
+}
+
+std::vector<std::vector<Srgb8>> colourLevelsOfPreorder(const DagView& dag,
+                                                       std::span<const Srgb8> preorder) {
+  std::vector<std::vector<Srgb8>> levels(size_t(dag.depth) + 1);
+  size_t at = 0;
+  auto take = [&](int level) {
+    if (at >= preorder.size())
+      throw Error(ErrorKind::Internal, "pre-order colours end before the octree's nodes");
+    levels[size_t(level)].push_back(preorder[at++]);
+  };
+  const int brickLevel = dag.depth - 2;
+  // Depth first in octant order: each level's cells come in Morton order.
+  std::function<void(int, uint32_t)> walk = [&](int level, uint32_t ref) {
+    take(level);
+    if (level == brickLevel) {
+      const uint64_t mask = dag.leaves[ref];
+      for (int o = 0; o < 8; ++o) {
+        const uint64_t byte = mask >> (8 * o) & 0xff;
+        if (!byte) continue;
+        take(level + 1);
+        for (int v = 0; v < 8; ++v)
+          if (byte >> v & 1) take(level + 2);
+      }
+      return;
+    }
+    const auto words = dag.interior[size_t(level)];
+    const int children = std::popcount(childMaskOf(words[ref]));
+    for (int c = 0; c < children; ++c) walk(level + 1, words[ref + 1 + size_t(c)]);
+  };
+  walk(0, 0);
+  if (at != preorder.size())
+    throw Error(ErrorKind::Internal, "pre-order colours outnumber the octree's nodes");
+  return levels;
+}
+
+ColourError compareColours(const ColourAttribute& lossy, const ColourAttribute& reference) {
+  ColourError e;
+  double squared = 0;
+  for (int k = 0; k <= reference.depth(); ++k) {
+    const std::vector<Srgb8> a = lossy.levelColours(k), b = reference.levelColours(k);
+    if (a.size() != b.size())
+      throw Error(ErrorKind::Usage, "the two files' octrees differ at level " + std::to_string(k));
+    for (size_t i = 0; i < a.size(); ++i)
+      for (int c = 0; c < 3; ++c) {
+        const int d = int(a[i][size_t(c)]) - int(b[i][size_t(c)]);
+        e.maxError = std::max(e.maxError, std::abs(d));
+        squared += double(d) * d;
+      }
+    e.values += a.size();
+  }
+  const double mse = squared / double(3 * e.values);
+  e.psnr = mse == 0 ? INFINITY : 10 * std::log10(255.0 * 255.0 / mse);
+  return e;
+}
+
+}  // namespace svodag

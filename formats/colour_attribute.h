@@ -1,0 +1,144 @@
+#pragma once
+// The colour attribute of a .svdag file (docs/format.md, section 16): one
+// 8-bit sRGB colour per octree cell of every level, per level in the
+// level's Morton order, reached from the DAG through per-node counts of the
+// cells of each deeper level. Block-coded so that one value decodes in O(1)
+// from its block: lossless, or each channel within a bound E.
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/dag.h"
+#include "core/morton.h"
+#include "formats/mesh/surface_colour.h"
+
+namespace svodag {
+
+namespace colourfile {
+inline constexpr uint32_t kDirectory = 6;  // section kinds (docs/format.md, section 13)
+inline constexpr uint32_t kCounts = 7;
+inline constexpr uint32_t kData = 8;
+inline constexpr uint32_t kTypeRgb8 = 1;
+inline constexpr uint32_t kLossless = 1;
+inline constexpr uint32_t kBoundedError = 2;
+inline constexpr int kMaxError = 127;           // step 2E+1 <= 255
+inline constexpr int kMinBlockLog2 = 4;         // 16 values
+inline constexpr int kMaxBlockLog2 = 7;         // 128 values
+inline constexpr uint64_t kBlocksPerGroup = 8;  // one u64 bit offset per group of blocks
+inline constexpr int kBlockHeaderBits = 36;     // 3 x 8-bit base, 3 x 4-bit width
+
+struct DirectoryEntry {
+  char name[32];
+  uint32_t type;
+  uint32_t encoding;
+  uint32_t maxError;
+  uint8_t reserved[20];
+};
+static_assert(sizeof(DirectoryEntry) == 64);
+}  // namespace colourfile
+
+// Per DAG level l (1 .. depth-3, plain stored order): per node, the number
+// of cells of level k below it, for k = l+2 .. depth (section 16); level l+1's
+// count is the popcount of the node's mask and is not kept. `totals[k]`: the
+// cells of level k in the whole octree.
+struct CellCounts {
+  int depth = 0;
+  std::vector<std::vector<uint64_t>> perLevel;  // [l][node * (depth-l-1) + (k-l-2)]; empty for l=0
+  std::vector<uint64_t> totals;                 // k = 0 .. depth
+  int countedLevels(int l) const { return depth - l - 1; }
+};
+// Bottom-up over a structurally valid plain DAG.
+CellCounts countCells(const DagView& dag);
+
+// The bytes of the count section (kind 7) of DAG level l.
+std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level);
+
+// The colour data section (kind 8) of one octree level: the values pulled
+// from `next` (which fills its span and returns how many it gave, 0 at the
+// end; called again after the end to read the values a second time, as
+// `rewind` says) coded in blocks. `maxError` 0: lossless; else bounded.
+struct ColourValueSource {
+  uint64_t count = 0;
+  std::function<void()> rewind;
+  std::function<size_t(std::span<Srgb8>)> next;
+};
+std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxError);
+// In memory.
+std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxError);
+
+// The colour attribute of a parsed file: lookups for the tracer, Python and
+// the server. Holds views into the file's bytes (and its DAG view): it lives
+// as long as the SvdagFile / SvdagContents it came from.
+class ColourAttribute {
+ public:
+  // Validates every byte of the attribute's sections (throws Error(Format)
+  // "<name>: colour level L: <fault>" and the like); used by parseSvdag.
+  // `nodeStarts[l]`: bit w set when word w of interior level l starts a node.
+  static ColourAttribute parse(const DagView& dag,
+                               const std::vector<std::vector<uint64_t>>& nodeStarts,
+                               std::span<const uint8_t> directoryEntry,
+                               const std::vector<std::span<const uint8_t>>& countSections,
+                               const std::vector<std::span<const uint8_t>>& dataSections,
+                               const std::vector<uint64_t>& dataItemCounts,
+                               const std::string& name);
+
+  int depth() const { return dag_.depth; }
+  uint32_t encoding() const { return encoding_; }  // colourfile::kLossless or kBoundedError
+  int maxError() const { return maxError_; }       // 0 for lossless
+  uint64_t cellCount(int level) const { return totals_[size_t(level)]; }
+  // Every colour byte (directory entry, counts and data sections).
+  uint64_t bytes() const { return bytes_; }
+  uint64_t levelBytes(int level) const { return data_[size_t(level)].section.size(); }
+
+  // The Morton rank of the cell at `level` (0 .. depth) with coordinates in
+  // [0, 2^level): O(level) steps from the root; nullopt when it is empty.
+  std::optional<uint64_t> rank(int level, VoxelCoord cell) const;
+  // The colour of the cell, or nullopt when it is empty.
+  std::optional<Srgb8> colourAt(int level, VoxelCoord cell) const;
+  // The value of rank `index` (< cellCount(level)) of `level`: O(1).
+  Srgb8 value(int level, uint64_t index) const;
+  // A whole level's colours in Morton order (cellCount(level) values).
+  std::vector<Srgb8> levelColours(int level) const;
+
+ private:
+  struct Data {
+    std::span<const uint8_t> section;
+    int blockLog2 = 0;
+    uint64_t groups = 0;
+  };
+  uint64_t nodeIndex(int level, uint32_t word) const;
+  uint64_t countBelow(int childLevel, uint32_t ref, int k) const;
+
+  DagView dag_;
+  uint32_t encoding_ = 0;
+  int maxError_ = 0;
+  uint64_t bytes_ = 0;
+  std::vector<uint64_t> totals_;
+  // Per interior level: the node starts and, per 64 words, the starts before.
+  std::vector<std::vector<uint64_t>> starts_;
+  std::vector<std::vector<uint64_t>> startsBefore_;
+  std::vector<std::span<const uint8_t>> counts_;  // [l], empty for l = 0
+  std::vector<std::vector<uint8_t>> countWidths_;
+  std::vector<uint64_t> countRecordBits_;
+  std::vector<Data> data_;  // k = 0 .. depth
+};
+
+// The in-memory pre-order colours (octreeColours, core/octree_index.h) as
+// the writer takes them: per octree level 0 .. depth, in Morton order.
+std::vector<std::vector<Srgb8>> colourLevelsOfPreorder(const DagView& dag,
+                                                       std::span<const Srgb8> preorder);
+
+// A lossy colour set against the lossless one, over every value of every
+// level: the largest channel error and the PSNR (infinite when equal).
+struct ColourError {
+  int maxError = 0;
+  double psnr = 0;
+  uint64_t values = 0;
+};
+ColourError compareColours(const ColourAttribute& lossy, const ColourAttribute& reference);
+
+}  // namespace svodag
