@@ -7,6 +7,10 @@ target_link_libraries(accuracy_bench PRIVATE svodag::pipeline svodag::formats nl
 # Voxelization with and without colour (docs/colour.md, "Cost").
 add_executable(colour_time colour/colour_time.cpp)
 target_link_libraries(colour_time PRIVATE svodag::pipeline svodag::formats)
+# The colour attribute's bytes and error (docs/colour.md, "In the file").
+add_executable(colour_file colour/colour_file.cpp)
+target_include_directories(colour_file PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(colour_file PRIVATE svodag::pipeline svodag::formats)
 add_subdirectory(scale)  # subdivide: the mesh generator of bench/scale/run.sh
 
 # Ray tracing against Embree (triangles) and OpenVDB (voxels): bench/trace/run.sh.

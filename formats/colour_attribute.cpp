@@ -77,8 +77,12 @@ BlockCode codeBlock(std::span<const Srgb8> values, int step) {
   for (int c = 0; c < 3; ++c) {
     uint8_t lo = 255, hi = 0;
     for (const Srgb8& v : values) lo = std::min(lo, v[size_t(c)]), hi = std::max(hi, v[size_t(c)]);
-    code.base[size_t(c)] = lo;
-    code.width[size_t(c)] = std::bit_width(unsigned((hi - lo) / step));
+    const int levels = (hi - lo) / step + 1;
+    // The grid of steps centred on [lo, hi] (bounded error): the values sit
+    // mid-step, not all at its bottom, so a flat block decodes to its middle.
+    const int slack = levels * step - 1 - (hi - lo);
+    code.base[size_t(c)] = uint8_t(lo - std::min(int(lo), slack / 2));
+    code.width[size_t(c)] = std::bit_width(unsigned(levels - 1));
   }
   return code;
 }
@@ -262,7 +266,7 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
   std::memcpy(&entry, directoryEntry.data(), sizeof entry);
   a.encoding_ = entry.encoding;
   a.maxError_ = int(entry.maxError);
-  a.bytes_ = directoryEntry.size();
+  a.bytes_ = 8 + directoryEntry.size();  // the directory section: its count words and the entry
   const CellCounts counts = countCells(dag);
   a.totals_ = counts.totals;
 

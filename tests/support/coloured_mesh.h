@@ -23,7 +23,9 @@ struct ColouredMesh {
   Bounds bounds{{1e300, 1e300, 1e300}, {-1e300, -1e300, -1e300}};
 };
 
-inline ColouredMesh readColouredMesh(const std::string& path) {
+// `textureReader`: the module's path ("": beside the running executable).
+inline ColouredMesh readColouredMesh(const std::string& path,
+                                     const std::string& textureReader = "") {
   ReadOptions options;
   options.colour = true;
   auto stream = openTriangleStream(path, options);
@@ -39,7 +41,8 @@ inline ColouredMesh readColouredMesh(const std::string& path) {
       for (int a = 0; a < 3; ++a)
         m.bounds.min[a] = std::min(m.bounds.min[a], p[a]),
         m.bounds.max[a] = std::max(m.bounds.max[a], p[a]);
-  m.textures = readTextures(stream->textures());
+  m.textures = textureReader.empty() ? readTextures(stream->textures())
+                                     : readTextures(stream->textures(), textureReader);
   return m;
 }
 
