@@ -17,6 +17,7 @@
 #include "core/interrupter.h"
 #include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
+#include "formats/colour_attribute.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 
@@ -32,6 +33,8 @@ int runInfo(const std::string& path) {
   if (c.symmetryGroup)
     std::printf("format      .svdag version 2, compact levels reduced under %d cube transforms\n",
                 c.symmetryGroup);
+  else if (c.colour)
+    std::printf("format      .svdag version 2, plain levels with colour\n");
   else
     std::printf("format      .svdag version 1\n");
   std::printf("depth       %d (%llu^3 voxels)\n", c.dag.depth,
@@ -40,6 +43,12 @@ int runInfo(const std::string& path) {
               c.transform.origin[2]);
   std::printf("voxel size  %.17g\n", c.transform.voxelSize);
   std::printf("voxels      %llu\n", static_cast<unsigned long long>(c.voxelCount));
+  if (c.colour)
+    std::printf("colour      %s, %llu bytes (%.2f bits/voxel)\n",
+                c.colour->maxError() ? ("each channel within " + std::to_string(c.colour->maxError())).c_str()
+                                     : "lossless",
+                static_cast<unsigned long long>(c.colour->bytes()),
+                8.0 * double(c.colour->bytes()) / double(c.voxelCount));
   const auto nodes = dagNodesPerLevel(c.dag);
   uint64_t total = 0;
   for (size_t l = 0; l < nodes.size(); ++l) {
@@ -64,8 +73,15 @@ int runVerify(const std::string& path) {
       file.contents().symmetryGroup
           ? ", minimal under " + std::to_string(file.contents().symmetryGroup) + " cube transforms"
           : "";
-  std::printf("%s: valid (%llu voxels, minimal DAG%s)\n", path.c_str(),
-              static_cast<unsigned long long>(file.contents().voxelCount), under.c_str());
+  // The reader has checked every colour byte, the counts against the DAG.
+  std::string colour;
+  if (const auto& c = file.contents().colour)
+    colour = ", colour " +
+             (c->maxError() ? "within " + std::to_string(c->maxError()) : std::string("lossless")) +
+             " in " + std::to_string(c->bytes()) + " bytes";
+  std::printf("%s: valid (%llu voxels, minimal DAG%s%s)\n", path.c_str(),
+              static_cast<unsigned long long>(file.contents().voxelCount), under.c_str(),
+              colour.c_str());
   return 0;
 }
 
@@ -74,7 +90,21 @@ void writeEncoded(const std::string& in, const std::string& out, const std::stri
                   int symmetry) {
   const SvdagFile file = SvdagFile::open(in);
   const SvdagContents& c = file.contents();
-  if (encoding == "plain")
+  if (c.colour && encoding != "plain")
+    throw Error(ErrorKind::Usage, in + ": has colour, and colour with compact levels is not written yet");
+  if (c.colour) {
+    // The colour values the file holds, kept exactly (coded losslessly).
+    std::vector<std::vector<Srgb8>> levels;
+    WriteOptions options;
+    for (int k = 0; k <= c.dag.depth; ++k) {
+      levels.push_back(c.colour->levelColours(k));
+      options.colourLevels.push_back({{reinterpret_cast<const uint8_t*>(levels.back().data()),
+                                       levels.back().size() * 3},
+                                      {},
+                                      levels.back().size()});
+    }
+    writeSvdag(out, c.dag, c.transform, c.metadataJson, options);
+  } else if (encoding == "plain")
     writeSvdag(out, c.dag, c.transform, c.metadataJson);
   else
     writeCompactSvdag(out, c.dag, symmetry == 8 ? SymmetryGroup::Reflections : SymmetryGroup::Full,

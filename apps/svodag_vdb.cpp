@@ -20,10 +20,16 @@ using namespace svodag;
 
 namespace {
 
-int runStats(const std::string& path, bool json, uint64_t memoryLimit) {
+int runStats(const std::string& path, bool json, uint64_t memoryLimit,
+             const std::string& colourReference) {
   const SvdagFile file = SvdagFile::open(path);
-  const DagStats stats = computeStats(file.contents(), path,
-                                      std::filesystem::temp_directory_path().string(), memoryLimit);
+  DagStats stats = computeStats(file.contents(), path,
+                                std::filesystem::temp_directory_path().string(), memoryLimit);
+  if (!colourReference.empty()) {
+    const SvdagFile reference = SvdagFile::open(colourReference);
+    stats.colour = colourStats(file.contents(), &reference.contents(), colourReference);
+    reference.throwIfChanged();
+  }
   file.throwIfChanged();
   std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
   return 0;
@@ -66,7 +72,7 @@ int main(int argc, char** argv) {
   try {
     const uint64_t memoryLimit =
         c.memory.empty() ? defaultMemoryBudget() : parseByteSize(c.memory, "--memory");
-    if (*c.stats) return runStats(c.path, c.json, memoryLimit);
+    if (*c.stats) return runStats(c.path, c.json, memoryLimit, c.colourReference);
     if (*c.exportVdb)
       return runExportVdb(c.in, c.out, parseVdbGridType(c.gridType), memoryLimit, c.force);
     return runImportVdb(c.in, c.out, c.gridName, memoryLimit, c.force);

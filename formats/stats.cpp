@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 
@@ -96,9 +97,42 @@ DagStats computeStats(const SvdagContents& file, const std::string& name,
       voxels, file.transform, scratchDir + "/svodag-stats-" + std::to_string(::getpid()) + ".vdb");
   stats.sizes.push_back({"openvdb_memory", "OpenVDB MaskGrid in memory", vdb.memUsageBytes});
   stats.sizes.push_back({"openvdb_file", "OpenVDB .vdb file", vdb.fileBytes});
+  stats.colour = colourStats(file, nullptr, "");
   stats.sizes.push_back({"svdag_file", ".svdag file", file.fileBytes});
   return stats;
 }
+
+std::optional<ColourStats> colourStats(const SvdagContents& file, const SvdagContents* reference,
+                                       const std::string& referenceName) {
+  if (!file.colour) {
+    if (reference)
+      throw Error(ErrorKind::Usage,
+                  "--colour-reference " + referenceName + ": the file measured has no colour");
+    return std::nullopt;
+  }
+  const ColourAttribute& c = *file.colour;
+  ColourStats out;
+  out.maxErrorBound = c.maxError();
+  out.bytes = c.bytes();
+  uint64_t data = 0;
+  for (int k = 0; k <= c.depth(); ++k) data += c.levelBytes(k);
+  out.countBytes = c.bytes() - data - 72;  // less the directory section
+  if (reference) {
+    if (!reference->colour || reference->colour->maxError() != 0)
+      throw Error(ErrorKind::Usage, referenceName + ": has no lossless colour to compare with");
+    if (reference->levelChecksums != file.levelChecksums)
+      throw Error(ErrorKind::Usage, referenceName + ": holds other voxels than the file");
+    out.compared = true;
+    out.against = compareColours(c, *reference->colour);
+  }
+  return out;
+}
+
+namespace {
+double bitsPerVoxel(uint64_t bytes, uint64_t voxels) {
+  return voxels ? 8.0 * double(bytes) / double(voxels) : 0.0;
+}
+}  // namespace
 
 std::string statsJson(const DagStats& stats) {
   nlohmann::json sizes = nlohmann::json::object();
@@ -114,11 +148,25 @@ std::string statsJson(const DagStats& stats) {
   uint64_t svo = 0, dag = 0;
   for (size_t l = 0; l < stats.dagNodesPerLevel.size(); ++l)
     svo += stats.svoNodesPerLevel[l], dag += stats.dagNodesPerLevel[l];
-  return nlohmann::json{{"depth", stats.depth},   {"resolution", uint64_t{1} << stats.depth},
-                        {"voxels", stats.voxels}, {"svo_nodes", svo},
-                        {"dag_nodes", dag},       {"sizes", sizes},
-                        {"levels", levels}}
-      .dump(2);
+  nlohmann::json out{{"depth", stats.depth},   {"resolution", uint64_t{1} << stats.depth},
+                     {"voxels", stats.voxels}, {"svo_nodes", svo},
+                     {"dag_nodes", dag},       {"sizes", sizes},
+                     {"levels", levels}};
+  if (stats.colour) {
+    const ColourStats& c = *stats.colour;
+    out["colour"] = {{"encoding", c.maxErrorBound ? "bounded" : "lossless"},
+                     {"max_error_bound", c.maxErrorBound},
+                     {"bytes", c.bytes},
+                     {"count_bytes", c.countBytes},
+                     {"bits_per_voxel", bitsPerVoxel(c.bytes, stats.voxels)}};
+    if (c.compared) {
+      out["colour"]["max_error"] = c.against.maxError;
+      // JSON has no infinity: equal colours give null.
+      out["colour"]["psnr_db"] =
+          std::isinf(c.against.psnr) ? nlohmann::json(nullptr) : nlohmann::json(c.against.psnr);
+    }
+  }
+  return out.dump(2);
 }
 
 std::string statsTable(const DagStats& stats) {
@@ -153,6 +201,22 @@ std::string statsTable(const DagStats& stats) {
                 static_cast<unsigned long long>(svo), static_cast<unsigned long long>(dag),
                 double(svo) / double(dag));
   out += line;
+  if (stats.colour) {
+    const ColourStats& c = *stats.colour;
+    const std::string encoding =
+        c.maxErrorBound ? "each channel within " + std::to_string(c.maxErrorBound) : "lossless";
+    std::snprintf(line, sizeof line, "\ncolour (%s): %llu bytes, %.4f bits/voxel (counts %llu bytes)\n",
+                  encoding.c_str(), static_cast<unsigned long long>(c.bytes),
+                  bitsPerVoxel(c.bytes, stats.voxels), static_cast<unsigned long long>(c.countBytes));
+    out += line;
+    if (c.compared) {
+      std::snprintf(line, sizeof line, "colour against the lossless file: max error %d, PSNR %s dB\n",
+                    c.against.maxError,
+                    std::isinf(c.against.psnr) ? "inf"
+                                               : std::to_string(c.against.psnr).substr(0, 5).c_str());
+      out += line;
+    }
+  }
   return out;
 }
 

@@ -2,9 +2,11 @@
 // The seed's comparison on one file's voxels: the bytes each of the four
 // encodings takes, and OpenVDB's, side by side, with node counts per level.
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "formats/colour_attribute.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
 
@@ -16,12 +18,30 @@ struct EncodedSize {
   uint64_t bytes = 0;
 };
 
+// The file's colour attribute (docs/format.md, section 16): every colour
+// byte (directory, counts, data), and, against the lossless file of the same
+// voxels, the error of these colours over every value of every level.
+struct ColourStats {
+  int maxErrorBound = 0;  // the file's E; 0: lossless
+  uint64_t bytes = 0;
+  uint64_t countBytes = 0;  // of which the count sections
+  bool compared = false;
+  ColourError against;  // when compared
+};
+
 struct DagStats {
   int depth = 0;
   uint64_t voxels = 0;
   std::vector<EncodedSize> sizes;
   std::vector<uint64_t> svoNodesPerLevel, dagNodesPerLevel;
+  std::optional<ColourStats> colour;  // when the file has colour
 };
+
+// The colour part of the stats (none without colour); with `reference`, a
+// file of the same voxels with lossless colour, the error against it
+// (Error(Usage) when its voxels or colour do not fit).
+std::optional<ColourStats> colourStats(const SvdagContents& file, const SvdagContents* reference,
+                                       const std::string& referenceName);
 
 // Encodes the voxels with every encoding (really, not by formula) and
 // measures an OpenVDB MaskGrid; scratch files go to `scratchDir`. Refused

@@ -120,6 +120,8 @@ add_test(NAME serve_viewer
 set_tests_properties(serve_viewer PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME format_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
+add_test(NAME colour_file
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_file_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
 add_test(NAME compact_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME compact_render

@@ -21,11 +21,13 @@
 #include <cstdlib>
 #include <cstring>
 #include <new>
+#include <optional>
 #include <span>
 #include <string>
 
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/colour_attribute.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
 
@@ -63,6 +65,29 @@ class AlignedCopy {
   std::abort();
 }
 
+// An accepted colour attribute: every lookup the tracer and Python make
+// runs, and agrees: each voxel's rank is its place in the level, its colour
+// the level's value there, and every cell of every level has a value.
+void checkColour(const ColourAttribute& colour, const VoxelSet& set) {
+  const int depth = colour.depth();
+  for (int level = 0; level <= depth; ++level) {
+    const std::vector<Srgb8> all = colour.levelColours(level);
+    if (all.size() != colour.cellCount(level))
+      bug("a colour level decodes to another count than its cells", std::to_string(level));
+    for (uint64_t i = 0; i < all.size(); ++i)
+      if (colour.value(level, i) != all[i])
+        bug("a colour value differs from its level's", std::to_string(level));
+  }
+  const std::vector<uint64_t> keys = voxelKeys(set);
+  const std::vector<Srgb8> voxels = colour.levelColours(depth);
+  for (uint64_t i = 0; i < keys.size(); ++i) {
+    const std::optional<uint64_t> rank = colour.rank(depth, mortonDecode(keys[i]));
+    if (!rank || *rank != i) bug("a voxel's colour rank is not its place", std::to_string(i));
+    if (colour.colourAt(depth, mortonDecode(keys[i])) != voxels[i])
+      bug("a voxel's colour differs from its level's", std::to_string(i));
+  }
+}
+
 void parseOne(const AlignedCopy& input) {
   SvdagContents contents;
   try {
@@ -90,6 +115,7 @@ void parseOne(const AlignedCopy& input) {
     const VoxelSet set = decodeDag(contents.dag);
     if (set.voxelCount() != contents.voxelCount)
       bug("decoded voxels differ from the voxel count", std::to_string(set.voxelCount()));
+    if (contents.colour) checkColour(*contents.colour, set);
   }
 }
 

@@ -33,6 +33,7 @@
 #include "core/error.h"
 #include "core/svo.h"
 #include "core/voxel_set.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
@@ -484,6 +485,78 @@ int main(int argc, char** argv) {
       "(metadata): metadata byte 9 is not UTF-8");
   add("bad-metadata-two-values.svdag", withMetadata(R"({"tool":"x"}{"tool":"y"})"),
       "(metadata): metadata is not one JSON object: text follows it at byte 12");
+
+  // Colour (version 2, section 16): the small DAG with a colour per cell
+  // of every level, lossless and bounded; then one fault per check.
+  {
+    const CellCounts cells = countCells(dag.view());
+    std::vector<std::vector<uint8_t>> colours;
+    WriteOptions options;
+    for (int k = 0; k <= 5; ++k) {
+      std::vector<uint8_t> level;
+      for (uint64_t i = 0; i < cells.totals[size_t(k)]; ++i)
+        for (int c = 0; c < 3; ++c) level.push_back(uint8_t(40 * k + 7 * i + 90 * c));
+      colours.push_back(level);
+    }
+    for (int k = 0; k <= 5; ++k)
+      options.colourLevels.push_back({colours[size_t(k)], {}, cells.totals[size_t(k)]});
+    const std::filesystem::path lossless = dir / "valid-colour-lossless.svdag",
+                                bounded = dir / "valid-colour-bounded.svdag";
+    writeSvdag(lossless.string(), dag.view(), WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata,
+               options);
+    options.colourMaxError = 3;
+    writeSvdag(bounded.string(), dag.view(), WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata,
+               options);
+    const Bytes c = readFile(lossless.string());
+    add("valid-colour-lossless.svdag", c, "");
+    add("valid-colour-bounded.svdag", readFile(bounded.string()), "");
+    // Depth 5 with colour: 0 directory; 1 level 0, 2-3 colour 0-1; 4 level 1,
+    // 5 counts 1, 6 colour 2; 7 level 2, 8 counts 2, 9 colour 3; 10 leaf
+    // level 3, 11-12 colour 4-5; 13 metadata.
+    add("bad-colour-section-count.svdag",
+        editHeader(c, [](FileHeader& h) { h.sectionCount = 13; }), "or 14 with colour");
+    add("bad-colour-kind-order.svdag", editEntry(c, 5, [](SectionEntry& e) { e.kind = 8; }),
+        "section 5 (colour counts of level 1): kind 8 level 1 where kind 7 level 1 is expected");
+    add("bad-colour-directory-name.svdag",
+        editItem<uint8_t>(c, 0, 8, [](uint8_t& b) { b = 'C'; }),
+        "attribute directory: attribute 0 is not named 'colour'");
+    add("bad-colour-directory-encoding.svdag",
+        editItem<uint32_t>(c, 0, 11, [](uint32_t& e) { e = 2; }),
+        "attribute directory: colour encoding 2 with error 0 is neither");
+    add("bad-colour-counts-value.svdag",
+        editItem<uint8_t>(c, 5, 16, [](uint8_t& b) { b ^= 1; }),
+        "colour counts of level 1: node 0: count of level 3 cells is");
+    add("bad-colour-counts-width.svdag",
+        editItem<uint8_t>(c, 5, 8, [](uint8_t& b) { b += 1; }),
+        "colour counts of level 1: width of level 3 is");
+    add("bad-colour-block-size.svdag", editItem<uint8_t>(c, 2, 0, [](uint8_t& b) { b = 9; }),
+        "colour level 0: block of 2^9 values outside [2^4, 2^7]");
+    add("bad-colour-data-encoding.svdag", editItem<uint8_t>(c, 9, 1, [](uint8_t& b) { b = 2; }),
+        "colour level 3: encoding 2 with error 0 where the directory says 1 with 0");
+    add("bad-colour-group-offset.svdag",
+        editItem<uint64_t>(c, 12, 1, [](uint64_t& v) { v = 1; }),
+        "colour level 5: group 0 starts at bit 1 where its blocks put it at 0");
+    add("bad-colour-value-count.svdag",
+        editEntry(c, 11, [](SectionEntry& e) { e.itemCount += 1; }),
+        "colour level 4: holds");
+    {
+      std::vector<Bytes> sections = sectionsOf(c);
+      sections[12].push_back(0);
+      std::vector<SectionEntry> table;
+      Bytes b(c.begin(), c.begin() + ptrdiff_t(entryOf(c, 0).offset));
+      for (size_t i = 0; i < sections.size(); ++i) {
+        while (b.size() % 8) b.push_back(0);
+        SectionEntry e = entryOf(c, i);
+        e.offset = b.size();
+        e.length = sections[i].size();
+        e.checksum = xxh(sections[i].data(), sections[i].size());
+        putEntry(b, i, e);
+        b.insert(b.end(), sections[i].begin(), sections[i].end());
+      }
+      sealTable(b);
+      add("bad-colour-data-length.svdag", b, "colour level 5: section of");
+    }
+  }
 
   int failures = 0;
   std::vector<std::string> lines;  // of EXPECTED.tsv, for the files written

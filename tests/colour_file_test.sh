@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# The colour attribute through the command line (docs/colour.md, "In the
+# file"): verify, info, stats and convert on the corpus's colour files.
+#   tests/colour_file_test.sh SVODAG_BINARY CORPUS_DIR
+set -euo pipefail
+svodag=$1
+corpus=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "colour_file_test: FAIL: $*" >&2; exit 1; }
+exit_of() { set +e; "$@" >"$work/out" 2>"$work/err"; echo $?; set -e; }
+lossless=$corpus/valid-colour-lossless.svdag
+bounded=$corpus/valid-colour-bounded.svdag
+
+# verify reads every colour byte and says what it found
+[ "$("$svodag" verify "$lossless")" = "$lossless: valid (26 voxels, minimal DAG, colour lossless in 393 bytes)" ] ||
+  fail "verify lossless"
+[ "$("$svodag" verify "$bounded")" = "$bounded: valid (26 voxels, minimal DAG, colour within 3 in 341 bytes)" ] ||
+  fail "verify bounded"
+# a count that the DAG does not give: a format error naming the level, exit 4
+[ "$(exit_of "$svodag" verify "$corpus/bad-colour-counts-value.svdag")" = 4 ] || fail "verify bad counts: exit"
+grep -q "bad-colour-counts-value.svdag: colour counts of level 1: node 0: count of level 3 cells is 0, the levels hold 1" "$work/err" ||
+  fail "verify bad counts: $(cat "$work/err")"
+
+"$svodag" info "$bounded" | grep -qx "colour      each channel within 3, 341 bytes (104.92 bits/voxel)" || fail "info"
+
+# stats: the colour bytes, and the error against the lossless file
+"$svodag" stats "$bounded" --colour-reference "$lossless" >"$work/stats"
+grep -qx "colour (each channel within 3): 341 bytes, 104.9231 bits/voxel (counts 38 bytes)" "$work/stats" ||
+  fail "stats colour line: $(tail -3 "$work/stats")"
+grep -qx "colour against the lossless file: max error 3, PSNR 46.65 dB" "$work/stats" || fail "stats error line"
+"$svodag" stats "$bounded" --json | grep -q '"max_error_bound": 3' || fail "stats --json"
+[ "$(exit_of "$svodag" stats "$lossless" --colour-reference "$bounded")" = 2 ] || fail "a lossy reference is refused"
+grep -q "has no lossless colour to compare with" "$work/err" || fail "lossy reference: $(cat "$work/err")"
+# a file without colour prints as before: no colour line
+"$svodag" stats "$corpus/valid-small.svdag" | grep -q colour && fail "stats of a file without colour names colour"
+
+# convert keeps the colour values (plain), refuses compact (not written yet)
+"$svodag" convert "$lossless" -o "$work/again.svdag" --encoding plain
+cmp "$work/again.svdag" "$lossless" || fail "convert plain changed a lossless colour file"
+[ "$(exit_of "$svodag" convert "$lossless" -o "$work/c.svdag" --encoding compact)" = 2 ] || fail "convert compact"
+[ ! -e "$work/c.svdag" ] || fail "convert compact left a file"
+echo "colour_file_test: ok"
