@@ -65,6 +65,14 @@ uint32_t readU32(std::span<const uint8_t> bytes, uint64_t at) {
 
 int stepOf(int maxError) { return 2 * maxError + 1; }
 
+// The non-empty octants (bytes) of a brick mask.
+uint64_t occupiedOctants(uint64_t mask) {
+  mask |= mask >> 4;
+  mask |= mask >> 2;
+  mask |= mask >> 1;
+  return uint64_t(std::popcount(mask & 0x0101010101010101ULL));
+}
+
 // One block's coding: per channel the least value and the width of the
 // quantised residuals (v - base) / step.
 struct BlockCode {
@@ -131,10 +139,8 @@ CellCounts countCells(const DagView& dag) {
   // Bricks: levels depth-2 (1), depth-1 (octants), depth (voxels).
   std::vector<std::vector<uint64_t>> below(3);
   for (uint64_t mask : dag.leaves) {
-    uint64_t octants = 0;
-    for (int o = 0; o < 8; ++o) octants += (mask >> (8 * o) & 0xff) != 0;
     below[0].push_back(1);
-    below[1].push_back(octants);
+    below[1].push_back(occupiedOctants(mask));
     below[2].push_back(uint64_t(std::popcount(mask)));
   }
   for (int l = brickLevel - 1; l >= 0; --l) {
@@ -274,6 +280,7 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
   a.counts_.resize(size_t(depth - 2));
   a.countWidths_.resize(size_t(depth - 2));
   a.countRecordBits_.resize(size_t(depth - 2), 0);
+  a.countFieldBits_.resize(size_t(depth - 2));
   for (int l = 1; l <= depth - 3; ++l) {
     const std::string where = "colour counts of level " + std::to_string(l);
     const std::span<const uint8_t> s = countSections[size_t(l)];
@@ -325,6 +332,9 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
       fail(name, where, "padding bits after the last count are not zero");
     a.counts_[size_t(l)] = stream;
     a.countWidths_[size_t(l)] = widths;
+    std::vector<uint64_t> fieldBits(widths.size(), 0);
+    for (size_t f = 1; f < widths.size(); ++f) fieldBits[f] = fieldBits[f - 1] + widths[f - 1];
+    a.countFieldBits_[size_t(l)] = fieldBits;
     a.countRecordBits_[size_t(l)] = record;
     a.bytes_ += s.size();
   }
@@ -440,17 +450,14 @@ uint64_t ColourAttribute::countBelow(int childLevel, uint32_t ref, int k) const 
   const int brickLevel = dag_.depth - 2;
   if (childLevel == brickLevel) {
     const uint64_t mask = dag_.leaves[ref];
-    if (k == dag_.depth) return uint64_t(std::popcount(mask));
-    uint64_t octants = 0;
-    for (int o = 0; o < 8; ++o) octants += (mask >> (8 * o) & 0xff) != 0;
-    return octants;
+    return k == dag_.depth ? uint64_t(std::popcount(mask)) : occupiedOctants(mask);
   }
   if (k == childLevel + 1)
     return uint64_t(std::popcount(childMaskOf(dag_.interior[size_t(childLevel)][ref])));
-  const auto& widths = countWidths_[size_t(childLevel)];
-  uint64_t bit = nodeIndex(childLevel, ref) * countRecordBits_[size_t(childLevel)];
-  for (int i = 0; i < k - childLevel - 2; ++i) bit += widths[size_t(i)];
-  return readBits(counts_[size_t(childLevel)], bit, widths[size_t(k - childLevel - 2)]);
+  const size_t field = size_t(k - childLevel - 2);
+  const uint64_t bit = nodeIndex(childLevel, ref) * countRecordBits_[size_t(childLevel)] +
+                       countFieldBits_[size_t(childLevel)][field];
+  return readBits(counts_[size_t(childLevel)], bit, countWidths_[size_t(childLevel)][field]);
 }
 
 std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const {

@@ -124,7 +124,8 @@ class ColourAttribute {
   std::vector<std::span<const uint8_t>> counts_;  // [l], empty for l = 0
   std::vector<std::vector<uint8_t>> countWidths_;
   std::vector<uint64_t> countRecordBits_;
-  std::vector<Data> data_;  // k = 0 .. depth
+  std::vector<std::vector<uint64_t>> countFieldBits_;  // [l][f]: bit of field f in a record
+  std::vector<Data> data_;                             // k = 0 .. depth
 };
 
 // The in-memory pre-order colours (octreeColours, core/octree_index.h) as

@@ -4,9 +4,11 @@
 // file read back. Every colour byte (directory, counts, data) over the
 // voxel count; max error and PSNR over every value of every level against
 // the lossless file's.
-//   build/bench/colour_file TEXTURE_READER MESH... (depths 10 11 12 unless SVODAG_DEPTHS="...")
+//   build/bench/colour_file TEXTURE_READER MESH... (depths 10 11 12 unless SVODAG_DEPTHS="...";
+//   SVODAG_TIME=1: the time to open and validate each file, and of a voxel's colourAt, on stderr)
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -53,8 +55,26 @@ int main(int argc, char** argv) try {
         const std::string path = scratch + "-" + std::to_string(maxError) + ".svdag";
         options.colourMaxError = maxError;
         if (maxError) writeSvdag(path, o.dag.view(), WorldTransform{{0, 0, 0}, 1}, "{}", options);
+        const auto t0 = std::chrono::steady_clock::now();
         const SvdagFile file = SvdagFile::open(path);
+        const double openSeconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         const ColourAttribute& c = *file.contents().colour;
+        if (std::getenv("SVODAG_TIME")) {
+          // The tracer's lookup: a voxel's colour from its coordinates, over every voxel.
+          const std::vector<uint64_t> keys = voxelKeys(o.set);
+          uint64_t sum = 0;
+          const auto t1 = std::chrono::steady_clock::now();
+          for (uint64_t key : keys) sum += (*c.colourAt(depth, mortonDecode(key)))[0];
+          const double lookup =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+          std::fprintf(stderr,
+                       "%s depth %d E %d: open and validate %.3f s (%.1f MB), %.0f ns per voxel "
+                       "colourAt (%llu)\n",
+                       mesh.c_str(), depth, maxError, openSeconds,
+                       double(file.contents().fileBytes) / 1e6, 1e9 * lookup / double(keys.size()),
+                       (unsigned long long)sum);
+        }
         uint64_t data = 0;
         for (int k = 0; k <= depth; ++k) data += c.levelBytes(k);
         const ColourError e = compareColours(c, *reference.contents().colour);
