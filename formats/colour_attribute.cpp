@@ -17,6 +17,12 @@ namespace {
 class BitWriter {
  public:
   explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
+  // Hands every whole byte to `sink` and keeps only the one being filled.
+  void drain(const std::function<void(std::span<const uint8_t>)>& sink) {
+    const size_t whole = used_ ? out_.size() - 1 : out_.size();
+    sink(std::span<const uint8_t>(out_).first(whole));
+    out_.erase(out_.begin(), out_.begin() + ptrdiff_t(whole));
+  }
   void put(uint64_t value, int width) {
     while (width > 0) {
       if (used_ == 0) out_.push_back(0);
@@ -189,19 +195,24 @@ std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level) {
   return out;
 }
 
-std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxError) {
+uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
+                           const std::function<void(std::span<const uint8_t>)>& sink) {
   if (maxError < 0 || maxError > kMaxError)
     throw Error(ErrorKind::Usage, "colour error " + std::to_string(maxError) + " outside [0, " +
                                       std::to_string(kMaxError) + "]");
   const int step = stepOf(maxError);
   std::vector<Srgb8> buffer(kChunk);
-  // Pass 1: the bits of each block size; the least section wins (ties: the smaller block).
+  // Pass 1: the bits of each block size, and where its groups start; the
+  // least section wins (ties: the smaller block).
   std::array<uint64_t, kMaxBlockLog2 + 1> bits{};
+  std::array<std::vector<uint64_t>, kMaxBlockLog2 + 1> groupStarts;
   values.rewind();
   uint64_t seen = 0;
   for (size_t n; (n = fill(values, buffer)) > 0; seen += n)
     for (int b = kMinBlockLog2; b <= kMaxBlockLog2; ++b)
       for (size_t at = 0; at < n; at += size_t{1} << b) {
+        if (((seen + at) >> b) % kBlocksPerGroup == 0)
+          groupStarts[size_t(b)].push_back(bits[size_t(b)]);
         const auto block =
             std::span<const Srgb8>(buffer).subspan(at, std::min(size_t{1} << b, n - at));
         bits[size_t(b)] += blockBits(codeBlock(block, step), block.size());
@@ -215,21 +226,31 @@ std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxE
     const uint64_t bytes = 8 * groupsOf(seen, b) + (bits[size_t(b)] + 7) / 8;
     if (bytes < bestBytes) best = b, bestBytes = bytes;
   }
-  // Pass 2: the blocks, and the bit offset of each group of them.
+  // Pass 2: the header, the group offsets, then the blocks, handed on in
+  // pieces (a level is never held whole).
   const size_t blockValues = size_t{1} << best;
-  const uint64_t groups = groupsOf(seen, best);
-  std::vector<uint8_t> out(8 + 8 * groups, 0);
+  const std::vector<uint64_t>& starts = groupStarts[size_t(best)];
+  if (starts.size() != groupsOf(seen, best))
+    throw Error(ErrorKind::Internal, "colour level: group count differs from its blocks");
+  std::vector<uint8_t> out(8 + 8 * starts.size(), 0);
   out[0] = uint8_t(best);
   out[1] = uint8_t(maxError ? kBoundedError : kLossless);
   out[2] = uint8_t(maxError);
-  const size_t streamStart = out.size();
+  if (!starts.empty()) std::memcpy(out.data() + 8, starts.data(), 8 * starts.size());
+  uint64_t length = out.size();
+  const auto count = [&](std::span<const uint8_t> piece) {
+    length += piece.size();
+    sink(piece);
+  };
+  sink(out);
+  out.clear();
   BitWriter writer(out);
   uint64_t bitAt = 0, block = 0;
   values.rewind();
-  for (size_t n; (n = fill(values, buffer)) > 0;)
+  for (size_t n; (n = fill(values, buffer)) > 0;) {
     for (size_t at = 0; at < n; at += blockValues, ++block) {
-      if (block % kBlocksPerGroup == 0)
-        std::memcpy(out.data() + 8 + 8 * (block / kBlocksPerGroup), &bitAt, 8);
+      if (block % kBlocksPerGroup == 0 && starts[block / kBlocksPerGroup] != bitAt)
+        throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");
       const auto cells = std::span<const Srgb8>(buffer).subspan(at, std::min(blockValues, n - at));
       const BlockCode code = codeBlock(cells, step);
       for (int c = 0; c < 3; ++c) writer.put(code.base[size_t(c)], 8);
@@ -239,9 +260,12 @@ std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxE
           writer.put(uint64_t((v[size_t(c)] - code.base[size_t(c)]) / step), code.width[size_t(c)]);
       bitAt += blockBits(code, cells.size());
     }
-  if (out.size() != streamStart + (bitAt + 7) / 8 || out.size() != 8 + bestBytes)
+    writer.drain(count);
+  }
+  count(out);  // the last byte, its unused bits zero
+  if (length != bestBytes + 8)
     throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");
-  return out;
+  return length;
 }
 
 std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxError) {
@@ -255,7 +279,11 @@ std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxErr
     at += n;
     return n;
   };
-  return encodeColourLevel(source, maxError);
+  std::vector<uint8_t> out;
+  encodeColourLevel(source, maxError, [&](std::span<const uint8_t> piece) {
+    out.insert(out.end(), piece.begin(), piece.end());
+  });
+  return out;
 }
 
 ColourAttribute ColourAttribute::parse(const DagView& dag,

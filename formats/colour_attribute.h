@@ -66,7 +66,9 @@ struct ColourValueSource {
   std::function<void()> rewind;
   std::function<size_t(std::span<Srgb8>)> next;
 };
-std::vector<uint8_t> encodeColourLevel(const ColourValueSource& values, int maxError);
+// The section goes to `sink` in pieces (never held whole); returns its length.
+uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
+                           const std::function<void(std::span<const uint8_t>)>& sink);
 // In memory.
 std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxError);
 

@@ -764,10 +764,20 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       const std::vector<uint8_t> bytes = encodeCounts(cellCounts, int(level));
       put(i, bytes, levels[level].nodes);
     } else if (kind == colourfile::kData) {
+      // Coded in two passes over the values, written while coded.
       std::shared_ptr<int> fd;
-      const std::vector<uint8_t> bytes = encodeColourLevel(
-          colourValues(write.colourLevels[level], int(level), path, fd), write.colourMaxError);
-      put(i, bytes, write.colourLevels[level].cells);
+      begin(i);
+      XXH3_64bits_reset(state.get());
+      table[i].itemCount = write.colourLevels[level].cells;
+      table[i].length = encodeColourLevel(
+          colourValues(write.colourLevels[level], int(level), path, fd), write.colourMaxError,
+          [&](std::span<const uint8_t> piece) {
+            XXH3_64bits_update(state.get(), piece.data(), piece.size());
+            out.write(piece.data(), piece.size());
+          });
+      table[i].checksum = XXH3_64bits_digest(state.get());
+      offset += table[i].length;
+      if (write.afterSection) write.afterSection();
     } else if (levels[level].file.empty()) {
       const bool isLeaf = level + 1 == levels.size();
       if (levels[level].bytes.size() % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
