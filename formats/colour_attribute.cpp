@@ -528,7 +528,18 @@ std::optional<Srgb8> ColourAttribute::colourAt(int level, VoxelCoord cell) const
   return value(level, *r);
 }
 
+void ColourAttribute::checkLevel(int level) const {
+  if (level < 0 || level > dag_.depth)
+    throw Error(ErrorKind::Usage, "colour level " + std::to_string(level) + " outside [0, " +
+                                      std::to_string(dag_.depth) + "]");
+}
+
 Srgb8 ColourAttribute::value(int level, uint64_t index) const {
+  checkLevel(level);
+  if (index >= totals_[size_t(level)])
+    throw Error(ErrorKind::Usage, "colour level " + std::to_string(level) + " has " +
+                                      std::to_string(totals_[size_t(level)]) + " cells, not " +
+                                      std::to_string(index + 1));
   const Data& d = data_[size_t(level)];
   const auto stream = d.section.subspan(8 + 8 * d.groups);
   const uint64_t block = index >> d.blockLog2;
@@ -552,6 +563,7 @@ Srgb8 ColourAttribute::value(int level, uint64_t index) const {
 }
 
 std::vector<Srgb8> ColourAttribute::levelColours(int level) const {
+  checkLevel(level);
   const Data& d = data_[size_t(level)];
   const auto stream = d.section.subspan(8 + 8 * d.groups);
   const uint64_t n = totals_[size_t(level)];

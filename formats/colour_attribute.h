@@ -91,10 +91,17 @@ class ColourAttribute {
   int depth() const { return dag_.depth; }
   uint32_t encoding() const { return encoding_; }  // colourfile::kLossless or kBoundedError
   int maxError() const { return maxError_; }       // 0 for lossless
-  uint64_t cellCount(int level) const { return totals_[size_t(level)]; }
+  // Levels outside 0 .. depth and ranks past a level's cells are Error(Usage).
+  uint64_t cellCount(int level) const {
+    checkLevel(level);
+    return totals_[size_t(level)];
+  }
   // Every colour byte (directory entry, counts and data sections).
   uint64_t bytes() const { return bytes_; }
-  uint64_t levelBytes(int level) const { return data_[size_t(level)].section.size(); }
+  uint64_t levelBytes(int level) const {
+    checkLevel(level);
+    return data_[size_t(level)].section.size();
+  }
 
   // The Morton rank of the cell at `level` (0 .. depth) with coordinates in
   // [0, 2^level): O(level) steps from the root; nullopt when it is empty.
@@ -112,6 +119,7 @@ class ColourAttribute {
     int blockLog2 = 0;
     uint64_t groups = 0;
   };
+  void checkLevel(int level) const;
   uint64_t nodeIndex(int level, uint32_t word) const;
   uint64_t countBelow(int childLevel, uint32_t ref, int k) const;
 

@@ -345,6 +345,17 @@ TEST(ColourFile, FaultsNameTheFileAndTheColourLevel) {
             std::string::npos);
 }
 
+TEST(ColourFile, LookupsOutsideTheLevelsAreRefused) {
+  const Coloured c = randomColoured(4, 8);
+  const auto parsed = parse(writeColoured(c, 0));
+  const ColourAttribute& colour = *parsed->contents.colour;
+  EXPECT_THROW(colour.value(2, colour.cellCount(2)), Error);
+  EXPECT_THROW(colour.levelColours(5), Error);
+  EXPECT_THROW(colour.cellCount(-1), Error);
+  EXPECT_FALSE(colour.rank(5, {0, 0, 0}).has_value());
+  EXPECT_EQ(colour.value(2, colour.cellCount(2) - 1), c.levels[2].back());
+}
+
 TEST(ColourFile, TheWriterRefusesColoursThatDoNotFitTheLevels) {
   const Coloured c = randomColoured(4, 6);
   std::vector<std::vector<Srgb8>> levels = c.levels;
