@@ -365,6 +365,7 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
     a.countFieldBits_[size_t(l)] = fieldBits;
     a.countRecordBits_[size_t(l)] = record;
     a.bytes_ += s.size();
+    a.countBytes_ += s.size();
   }
 
   // Node ranks of each interior level, from its node starts.

@@ -96,8 +96,10 @@ class ColourAttribute {
     checkLevel(level);
     return totals_[size_t(level)];
   }
-  // Every colour byte (directory entry, counts and data sections).
+  // Every colour byte (the directory, counts and data sections), and of
+  // them the count sections'.
   uint64_t bytes() const { return bytes_; }
+  uint64_t countBytes() const { return countBytes_; }
   uint64_t levelBytes(int level) const {
     checkLevel(level);
     return data_[size_t(level)].section.size();
@@ -127,6 +129,7 @@ class ColourAttribute {
   uint32_t encoding_ = 0;
   int maxError_ = 0;
   uint64_t bytes_ = 0;
+  uint64_t countBytes_ = 0;
   std::vector<uint64_t> totals_;
   // Per interior level: the node starts and, per 64 words, the starts before.
   std::vector<std::vector<uint64_t>> starts_;

@@ -114,9 +114,7 @@ std::optional<ColourStats> colourStats(const SvdagContents& file, const SvdagCon
   ColourStats out;
   out.maxErrorBound = c.maxError();
   out.bytes = c.bytes();
-  uint64_t data = 0;
-  for (int k = 0; k <= c.depth(); ++k) data += c.levelBytes(k);
-  out.countBytes = c.bytes() - data - 72;  // less the directory section
+  out.countBytes = c.countBytes();
   if (reference) {
     if (!reference->colour || reference->colour->maxError() != 0)
       throw Error(ErrorKind::Usage, referenceName + ": has no lossless colour to compare with");

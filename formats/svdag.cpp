@@ -614,42 +614,39 @@ std::span<const uint8_t> levelBytes(const LevelSource& level, std::vector<Mapped
   return mapped.back().bytes;
 }
 
-// The values of one colour level, from memory or from a file of raw triples.
+// The values of one colour level, from memory or from a file of raw triples
+// (read through `file`, which the caller keeps open while the source is used).
 ColourValueSource colourValues(const ColourLevelSource& level, int k, const std::string& path,
-                               std::shared_ptr<int>& fd) {
+                               std::optional<InputFile>& file) {
   ColourValueSource source;
   source.count = level.cells;
   auto at = std::make_shared<uint64_t>(0);
   source.rewind = [at] { *at = 0; };
-  if (level.file.empty()) {
-    if (level.bytes.size() != level.cells * 3)
-      throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " has " +
-                                           std::to_string(level.bytes.size()) + " bytes for " +
-                                           std::to_string(level.cells) + " cells");
-    const auto bytes = level.bytes;
-    source.next = [at, bytes](std::span<Srgb8> out) {
-      const size_t n = std::min<uint64_t>(out.size(), bytes.size() / 3 - *at);
-      std::memcpy(out.data(), bytes.data() + 3 * *at, 3 * n);
+  std::span<const uint8_t> bytes = level.bytes;
+  if (!level.file.empty()) {
+    file.emplace(level.file);
+    if (file->bytes() != level.cells * 3)
+      throw Error(ErrorKind::Io, level.file + ": " + std::to_string(file->bytes()) +
+                                     " bytes where " + std::to_string(level.cells) +
+                                     " colours take " + std::to_string(level.cells * 3));
+    const int fd = file->fd();
+    const std::string name = level.file;
+    const uint64_t cells = level.cells;
+    source.next = [at, fd, name, cells](std::span<Srgb8> out) {
+      const size_t n = std::min<uint64_t>(out.size(), cells - *at);
+      if (n) readExactlyAt(fd, name, out.data(), 3 * n, 3 * *at);
       *at += n;
       return n;
     };
     return source;
   }
-  struct stat st {};
-  const int descriptor = openRegularFile(level.file, st);
-  fd = std::shared_ptr<int>(new int(descriptor), [](int* d) {
-    ::close(*d);
-    delete d;
-  });
-  if (uint64_t(st.st_size) != level.cells * 3)
-    throw Error(ErrorKind::Io, level.file + ": " + std::to_string(st.st_size) + " bytes where " +
-                                   std::to_string(level.cells) + " colours take " +
-                                   std::to_string(level.cells * 3));
-  const std::string file = level.file;
-  const uint64_t cells = level.cells;
-  source.next = [at, descriptor, file, cells](std::span<Srgb8> out) {
-    const size_t n = std::min<uint64_t>(out.size(), cells - *at);
-    if (n) readExactlyAt(descriptor, file, out.data(), 3 * n, 3 * *at);
+  if (bytes.size() != level.cells * 3)
+    throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " has " +
+                                         std::to_string(bytes.size()) + " bytes for " +
+                                         std::to_string(level.cells) + " cells");
+  source.next = [at, bytes](std::span<Srgb8> out) {
+    const size_t n = std::min<uint64_t>(out.size(), bytes.size() / 3 - *at);
+    std::memcpy(out.data(), bytes.data() + 3 * *at, 3 * n);
     *at += n;
     return n;
   };
@@ -765,12 +762,12 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       put(i, bytes, levels[level].nodes);
     } else if (kind == colourfile::kData) {
       // Coded in two passes over the values, written while coded.
-      std::shared_ptr<int> fd;
+      std::optional<InputFile> file;
       begin(i);
       XXH3_64bits_reset(state.get());
       table[i].itemCount = write.colourLevels[level].cells;
       table[i].length = encodeColourLevel(
-          colourValues(write.colourLevels[level], int(level), path, fd), write.colourMaxError,
+          colourValues(write.colourLevels[level], int(level), path, file), write.colourMaxError,
           [&](std::span<const uint8_t> piece) {
             XXH3_64bits_update(state.get(), piece.data(), piece.size());
             out.write(piece.data(), piece.size());

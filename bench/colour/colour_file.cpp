@@ -75,15 +75,13 @@ int main(int argc, char** argv) try {
                        double(file.contents().fileBytes) / 1e6, 1e9 * lookup / double(keys.size()),
                        (unsigned long long)sum);
         }
-        uint64_t data = 0;
-        for (int k = 0; k <= depth; ++k) data += c.levelBytes(k);
         const ColourError e = compareColours(c, *reference.contents().colour);
         const uint64_t voxels = o.set.voxelCount();
         std::printf("| %s | %d | %llu | %d | %llu | %llu | %.2f | %d | %s |\n",
                     std::filesystem::path(mesh).filename().c_str(), depth,
                     (unsigned long long)voxels, maxError, (unsigned long long)c.bytes(),
-                    (unsigned long long)(c.bytes() - data - 72),
-                    8.0 * double(c.bytes()) / double(voxels), e.maxError,
+                    (unsigned long long)c.countBytes(), 8.0 * double(c.bytes()) / double(voxels),
+                    e.maxError,
                     std::isinf(e.psnr) ? "inf" : std::to_string(e.psnr).substr(0, 5).c_str());
         std::fflush(stdout);
         if (maxError) std::filesystem::remove(path);
