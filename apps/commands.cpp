@@ -19,9 +19,10 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
       app.add_subcommand("stats", "sizes of the seed's encodings and OpenVDB on the file's voxels");
   c.stats->add_option("file", c.path)->required();
   c.stats->add_flag("--json", c.json, "one JSON object instead of tables");
-  c.stats->add_option("--colour-reference", c.colourReference,
-                      "a .svdag of the same voxels with lossless colour: the colour's max error and "
-                      "PSNR against it");
+  c.stats->add_option(
+      "--colour-reference", c.colourReference,
+      "a .svdag of the same voxels with lossless colour: the colour's max error and "
+      "PSNR against it");
   const char* expansionMemory =
       "the most memory the expansion of the DAG may take, e.g. 8G (default: half of the machine's, "
       "or of the cgroup limit)";

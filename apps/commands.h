@@ -17,7 +17,7 @@ struct VdbCommands {
   CLI::App *stats = nullptr, *exportVdb = nullptr, *importVdb = nullptr;
   std::string path;  // stats
   bool json = false;
-  std::string colourReference;  // stats: the lossless file to measure the colour error against
+  std::string colourReference;    // stats: the lossless file to measure the colour error against
   std::string in, out, gridName;  // export, import
   std::string gridType = "bool";  // export
   std::string memory;             // all three: the bound on what the expansion or the reader takes

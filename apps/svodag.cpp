@@ -45,8 +45,9 @@ int runInfo(const std::string& path) {
   std::printf("voxels      %llu\n", static_cast<unsigned long long>(c.voxelCount));
   if (c.colour)
     std::printf("colour      %s, %llu bytes (%.2f bits/voxel)\n",
-                c.colour->maxError() ? ("each channel within " + std::to_string(c.colour->maxError())).c_str()
-                                     : "lossless",
+                c.colour->maxError()
+                    ? ("each channel within " + std::to_string(c.colour->maxError())).c_str()
+                    : "lossless",
                 static_cast<unsigned long long>(c.colour->bytes()),
                 8.0 * double(c.colour->bytes()) / double(c.voxelCount));
   const auto nodes = dagNodesPerLevel(c.dag);
@@ -91,17 +92,18 @@ void writeEncoded(const std::string& in, const std::string& out, const std::stri
   const SvdagFile file = SvdagFile::open(in);
   const SvdagContents& c = file.contents();
   if (c.colour && encoding != "plain")
-    throw Error(ErrorKind::Usage, in + ": has colour, and colour with compact levels is not written yet");
+    throw Error(ErrorKind::Usage,
+                in + ": has colour, and colour with compact levels is not written yet");
   if (c.colour) {
     // The colour values the file holds, kept exactly (coded losslessly).
     std::vector<std::vector<Srgb8>> levels;
     WriteOptions options;
     for (int k = 0; k <= c.dag.depth; ++k) {
       levels.push_back(c.colour->levelColours(k));
-      options.colourLevels.push_back({{reinterpret_cast<const uint8_t*>(levels.back().data()),
-                                       levels.back().size() * 3},
-                                      {},
-                                      levels.back().size()});
+      options.colourLevels.push_back(
+          {{reinterpret_cast<const uint8_t*>(levels.back().data()), levels.back().size() * 3},
+           {},
+           levels.back().size()});
     }
     writeSvdag(out, c.dag, c.transform, c.metadataJson, options);
   } else if (encoding == "plain")

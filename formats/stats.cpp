@@ -203,15 +203,16 @@ std::string statsTable(const DagStats& stats) {
     const ColourStats& c = *stats.colour;
     const std::string encoding =
         c.maxErrorBound ? "each channel within " + std::to_string(c.maxErrorBound) : "lossless";
-    std::snprintf(line, sizeof line, "\ncolour (%s): %llu bytes, %.4f bits/voxel (counts %llu bytes)\n",
-                  encoding.c_str(), static_cast<unsigned long long>(c.bytes),
-                  bitsPerVoxel(c.bytes, stats.voxels), static_cast<unsigned long long>(c.countBytes));
+    std::snprintf(
+        line, sizeof line, "\ncolour (%s): %llu bytes, %.4f bits/voxel (counts %llu bytes)\n",
+        encoding.c_str(), static_cast<unsigned long long>(c.bytes),
+        bitsPerVoxel(c.bytes, stats.voxels), static_cast<unsigned long long>(c.countBytes));
     out += line;
     if (c.compared) {
-      std::snprintf(line, sizeof line, "colour against the lossless file: max error %d, PSNR %s dB\n",
-                    c.against.maxError,
-                    std::isinf(c.against.psnr) ? "inf"
-                                               : std::to_string(c.against.psnr).substr(0, 5).c_str());
+      std::snprintf(
+          line, sizeof line, "colour against the lossless file: max error %d, PSNR %s dB\n",
+          c.against.maxError,
+          std::isinf(c.against.psnr) ? "inf" : std::to_string(c.against.psnr).substr(0, 5).c_str());
       out += line;
     }
   }

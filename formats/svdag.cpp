@@ -270,7 +270,8 @@ std::shared_ptr<const ColourAttribute> parseColour(
   if (std::memcmp(entry.name, expectedName, sizeof expectedName) != 0)
     fail(name, where, "attribute 0 is not named 'colour' (NUL-padded to 32 bytes)");
   if (entry.type != colourfile::kTypeRgb8)
-    fail(name, where, "colour has type " + std::to_string(entry.type) + " where 1 (RGB8) is expected");
+    fail(name, where,
+         "colour has type " + std::to_string(entry.type) + " where 1 (RGB8) is expected");
   const bool lossless = entry.encoding == colourfile::kLossless && entry.maxError == 0;
   const bool bounded = entry.encoding == colourfile::kBoundedError && entry.maxError >= 1 &&
                        entry.maxError <= uint32_t(colourfile::kMaxError);
@@ -286,8 +287,8 @@ std::shared_ptr<const ColourAttribute> parseColour(
   for (size_t l = 1; l < countEntry.size(); ++l)
     if (countEntry[l]) counts[l] = sections[countEntry[l]];
   for (uint32_t i : dataEntry) data.push_back(sections[i]), items.push_back(table[i].itemCount);
-  return std::make_shared<const ColourAttribute>(ColourAttribute::parse(
-      dag, starts, dir.subspan(8), counts, data, items, name));
+  return std::make_shared<const ColourAttribute>(
+      ColourAttribute::parse(dag, starts, dir.subspan(8), counts, data, items, name));
 }
 }  // namespace
 
@@ -333,12 +334,12 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   const bool colour = version2 && header.sectionCount == colourSectionCount(depth);
   const bool compactLevels = version2 && !colour;
   if (header.sectionCount != levelCount + 1 && !colour)
-    fail(name, "header",
-         std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) +
-             " needs " + std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) +
-             " levels and metadata)" +
-             (version2 ? ", or " + std::to_string(colourSectionCount(depth)) + " with colour"
-                            : ""));
+    fail(
+        name, "header",
+        std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) +
+            " needs " + std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) +
+            " levels and metadata)" +
+            (version2 ? ", or " + std::to_string(colourSectionCount(depth)) + " with colour" : ""));
   const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
   if (bytes.size() < kTableOffset + tableBytes)
     fail(name, "section table",
@@ -444,8 +445,9 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     starts.resize(levelCount - 1);
     for (uint32_t l = 0; l + 1 < levelCount; ++l) {
       const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
-      std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[levelEntry[l]].data()),
-                                      sections[levelEntry[l]].size() / 4);
+      std::span<const uint32_t> words(
+          reinterpret_cast<const uint32_t*>(sections[levelEntry[l]].data()),
+          sections[levelEntry[l]].size() / 4);
       starts[l].assign((words.size() + 63) / 64, 0);
       uint64_t nodes = 0;
       for (size_t at = 0; at < words.size(); ++nodes) {
@@ -478,7 +480,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
       const uint32_t l = levelCount - 1;
       const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
       out.dag.leaves = std::span<const uint64_t>(
-          reinterpret_cast<const uint64_t*>(sections[levelEntry[l]].data()), sections[levelEntry[l]].size() / 8);
+          reinterpret_cast<const uint64_t*>(sections[levelEntry[l]].data()),
+          sections[levelEntry[l]].size() / 8);
       if (out.dag.leaves.size() != table[levelEntry[l]].itemCount)
         fail(name, where,
              "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
@@ -511,7 +514,9 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
       }
     }
   }
-  if (colour) out.colour = parseColour(out.dag, starts, sections, table, directoryEntry, countEntry, dataEntry, name);
+  if (colour)
+    out.colour =
+        parseColour(out.dag, starts, sections, table, directoryEntry, countEntry, dataEntry, name);
   out.voxelCount = compactVoxels ? *compactVoxels : countTree(out.dag).voxels;
   if (out.voxelCount != header.voxelCount)
     fail(name, "header",
@@ -522,7 +527,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
   if (const std::string fault = metadataFault(out.metadataJson); !fault.empty())
     fail(name, sectionName(metadataEntry, layout[metadataEntry]), fault);
-  for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[levelEntry[l]].checksum);
+  for (uint32_t l = 0; l < levelCount; ++l)
+    out.levelChecksums.push_back(table[levelEntry[l]].checksum);
   out.fileBytes = bytes.size();
   out.headerChecksum = header.headerChecksum;
   return out;
@@ -674,7 +680,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
                                          " (depth + 1 are needed)");
   if (colour && (write.colourMaxError < 0 || write.colourMaxError > colourfile::kMaxError))
     throw Error(ErrorKind::Usage, path + ": colour error " + std::to_string(write.colourMaxError) +
-                                      " outside [0, " + std::to_string(colourfile::kMaxError) + "]");
+                                      " outside [0, " + std::to_string(colourfile::kMaxError) +
+                                      "]");
   if (!transform.isValid())
     throw Error(ErrorKind::Usage,
                 path + ": the world transform is not finite or voxel size not positive");
@@ -699,11 +706,11 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     cellCounts = countCells(dag);
     for (int k = 0; k <= depth; ++k)
       if (write.colourLevels[size_t(k)].cells != cellCounts.totals[size_t(k)])
-        throw Error(ErrorKind::Internal,
-                    path + ": colour level " + std::to_string(k) + " gives " +
-                        std::to_string(write.colourLevels[size_t(k)].cells) +
-                        " colours, the level has " + std::to_string(cellCounts.totals[size_t(k)]) +
-                        " cells");
+        throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " gives " +
+                                             std::to_string(write.colourLevels[size_t(k)].cells) +
+                                             " colours, the level has " +
+                                             std::to_string(cellCounts.totals[size_t(k)]) +
+                                             " cells");
   }
 
   FileHeader header{};
@@ -766,12 +773,12 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       begin(i);
       XXH3_64bits_reset(state.get());
       table[i].itemCount = write.colourLevels[level].cells;
-      table[i].length = encodeColourLevel(
-          colourValues(write.colourLevels[level], int(level), path, file), write.colourMaxError,
-          [&](std::span<const uint8_t> piece) {
-            XXH3_64bits_update(state.get(), piece.data(), piece.size());
-            out.write(piece.data(), piece.size());
-          });
+      table[i].length =
+          encodeColourLevel(colourValues(write.colourLevels[level], int(level), path, file),
+                            write.colourMaxError, [&](std::span<const uint8_t> piece) {
+                              XXH3_64bits_update(state.get(), piece.data(), piece.size());
+                              out.write(piece.data(), piece.size());
+                            });
       table[i].checksum = XXH3_64bits_digest(state.get());
       offset += table[i].length;
       if (write.afterSection) write.afterSection();

@@ -31,7 +31,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/octree_colours_test.cpp
-  ${PROJECT_SOURCE_DIR}/formats/colour_attribute_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/colour_file_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp

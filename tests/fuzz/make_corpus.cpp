@@ -513,31 +513,26 @@ int main(int argc, char** argv) {
     // Depth 5 with colour: 0 directory; 1 level 0, 2-3 colour 0-1; 4 level 1,
     // 5 counts 1, 6 colour 2; 7 level 2, 8 counts 2, 9 colour 3; 10 leaf
     // level 3, 11-12 colour 4-5; 13 metadata.
-    add("bad-colour-section-count.svdag",
-        editHeader(c, [](FileHeader& h) { h.sectionCount = 13; }), "or 14 with colour");
+    add("bad-colour-section-count.svdag", editHeader(c, [](FileHeader& h) { h.sectionCount = 13; }),
+        "or 14 with colour");
     add("bad-colour-kind-order.svdag", editEntry(c, 5, [](SectionEntry& e) { e.kind = 8; }),
         "section 5 (colour counts of level 1): kind 8 level 1 where kind 7 level 1 is expected");
-    add("bad-colour-directory-name.svdag",
-        editItem<uint8_t>(c, 0, 8, [](uint8_t& b) { b = 'C'; }),
+    add("bad-colour-directory-name.svdag", editItem<uint8_t>(c, 0, 8, [](uint8_t& b) { b = 'C'; }),
         "attribute directory: attribute 0 is not named 'colour'");
     add("bad-colour-directory-encoding.svdag",
         editItem<uint32_t>(c, 0, 11, [](uint32_t& e) { e = 2; }),
         "attribute directory: colour encoding 2 with error 0 is neither");
-    add("bad-colour-counts-value.svdag",
-        editItem<uint8_t>(c, 5, 16, [](uint8_t& b) { b ^= 1; }),
+    add("bad-colour-counts-value.svdag", editItem<uint8_t>(c, 5, 16, [](uint8_t& b) { b ^= 1; }),
         "colour counts of level 1: node 0: count of level 3 cells is");
-    add("bad-colour-counts-width.svdag",
-        editItem<uint8_t>(c, 5, 8, [](uint8_t& b) { b += 1; }),
+    add("bad-colour-counts-width.svdag", editItem<uint8_t>(c, 5, 8, [](uint8_t& b) { b += 1; }),
         "colour counts of level 1: width of level 3 is");
     add("bad-colour-block-size.svdag", editItem<uint8_t>(c, 2, 0, [](uint8_t& b) { b = 9; }),
         "colour level 0: block of 2^9 values outside [2^4, 2^7]");
     add("bad-colour-data-encoding.svdag", editItem<uint8_t>(c, 9, 1, [](uint8_t& b) { b = 2; }),
         "colour level 3: encoding 2 with error 0 where the directory says 1 with 0");
-    add("bad-colour-group-offset.svdag",
-        editItem<uint64_t>(c, 12, 1, [](uint64_t& v) { v = 1; }),
+    add("bad-colour-group-offset.svdag", editItem<uint64_t>(c, 12, 1, [](uint64_t& v) { v = 1; }),
         "colour level 5: group 0 starts at bit 1 where its blocks put it at 0");
-    add("bad-colour-value-count.svdag",
-        editEntry(c, 11, [](SectionEntry& e) { e.itemCount += 1; }),
+    add("bad-colour-value-count.svdag", editEntry(c, 11, [](SectionEntry& e) { e.itemCount += 1; }),
         "colour level 4: holds");
     {
       std::vector<Bytes> sections = sectionsOf(c);

@@ -1,4 +1,5 @@
-// The colour attribute in the file: written from each level's colours,
+// The colour attribute in the file (formats/colour_attribute.h), here beside
+// the octree colours it is checked against: written from each level's colours,
 // validated byte by byte when read, and looked up cell by cell against the
 // in-memory octree colours (pipeline/octree_colours.h).
 #include "formats/colour_attribute.h"
