@@ -14,6 +14,7 @@ enum class ErrorKind {
   Io = 5,         // reading or writing the disk failed
   Limit = 7,      // a build exceeded a limit set for it (--max-voxels, --max-disk)
   Cancelled = 8,  // SIGINT or SIGTERM stopped a build at its next check (core/interrupter.h)
+  Busy = 9,       // another process holds the lock (a work directory): try again when it ends
   Internal = 70   // a broken invariant: a bug in svodag
 };
 

@@ -28,7 +28,7 @@ FileLock::FileLock(const std::string& path, Mode mode, const std::string& busy) 
   if (::flock(fd_, (mode == Mode::Shared ? LOCK_SH : LOCK_EX) | LOCK_NB) != 0) {
     ::close(fd_);
     fd_ = -1;
-    throw Error(ErrorKind::Usage, busy);
+    throw Error(ErrorKind::Busy, busy);
   }
 }
 

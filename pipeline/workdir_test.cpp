@@ -60,7 +60,7 @@ TEST_F(WorkDirTest, TheLockRefusesASecondBuildButSharesBetweenShards) {
       const WorkDir second(root_);
       FAIL() << "a second build took the lock";
     } catch (const Error& e) {
-      EXPECT_EQ(e.kind(), ErrorKind::Usage);
+      EXPECT_EQ(e.kind(), ErrorKind::Busy);
       EXPECT_NE(std::string(e.what()).find("another build is using this work directory"),
                 std::string::npos);
     }

@@ -69,8 +69,8 @@ set +e
 set -e
 kill -CONT $a
 wait $a || fail "the running shard failed"
-[ $same -eq 2 ] && grep -q "is running already" err || fail "the same shard twice at once: $same $(cat err)"
-[ $merge -eq 2 ] && grep -q "another build is using this work directory" err2 || fail "merge during a shard: $merge $(cat err2)"
+[ $same -eq 9 ] && grep -q "is running already" err || fail "the same shard twice at once: $same $(cat err)"
+[ $merge -eq 9 ] && grep -q "another build is using this work directory" err2 || fail "merge during a shard: $merge $(cat err2)"
 [ ! -e x.svdag ] || fail "a refused merge wrote a file"
 "$svodag" merge --work w -o x.svdag 2>/dev/null
 "$svodag" build scan.ply -o y.svdag --depth 12 2>/dev/null

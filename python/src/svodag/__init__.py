@@ -30,7 +30,7 @@ Error = _svodag.Error
 Error.__doc__ = """A svodag failure, with the message the svodag command line gives for it
 (the file, the place and the fault). ``exit_code`` is the command line's
 exit code for it: 2 usage, 3 input, 4 format, 5 I/O, 6 inputs left out,
-7 limit, 70 internal."""
+7 limit, 8 cancelled, 9 busy (a work directory in use), 70 internal."""
 
 Box = Tuple[Sequence[int], Sequence[int]]
 
