@@ -280,8 +280,7 @@ TEST(ColourRead, EveryCorpusMeshReadsAlikeWithColourOnAndOff) {
 }
 
 TEST(ColourRead, TheSampleScansReadWithAColourPerTriangle) {
-  const std::string root = "/work/shared/data/colour/";
-  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   for (const std::string name : {"avocado/Avocado_lite", "lee-perry-smith/LeePerrySmith"}) {
     const Coloured ply = streamColoured(root + name + ".ply");
     const Coloured obj = streamColoured(root + name + ".obj");

@@ -23,14 +23,16 @@ std::string encode(const std::string& name, const std::string& extraFlags) {
 }  // namespace
 
 TEST(DracoReader, RoundTripsTheSameTriangles) {
-  if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
+  if (!haveDracoEncoder())
+    FAIL() << "draco_encoder (Debian's draco, deploy/install-deps.sh) is not on PATH";
   const std::string path = encode("reference.drc", "");
   EXPECT_EQ(canonical(streamAll(path)), canonical(referenceTriangles()));
   EXPECT_EQ(canonical(trianglesOf(readMesh(path))), canonical(referenceTriangles()));
 }
 
 TEST(DracoReader, APointCloudIsNotAMesh) {
-  if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
+  if (!haveDracoEncoder())
+    FAIL() << "draco_encoder (Debian's draco, deploy/install-deps.sh) is not on PATH";
   const std::string path = encode("cloud.drc", "-point_cloud");
   EXPECT_NE(streamError(path).find("cloud.drc: a Draco point cloud, not a mesh"), std::string::npos)
       << streamError(path);
@@ -39,7 +41,8 @@ TEST(DracoReader, APointCloudIsNotAMesh) {
 }
 
 TEST(DracoReader, AColourAttributeColoursTheTriangles) {
-  if (!haveDracoEncoder()) GTEST_SKIP() << "draco_encoder is not on PATH";
+  if (!haveDracoEncoder())
+    FAIL() << "draco_encoder (Debian's draco, deploy/install-deps.sh) is not on PATH";
   const std::string ply =
       writeFile("dcol.ply",
                 "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"

@@ -107,8 +107,7 @@ TEST(GltfReader, WithoutColourTheStreamHasNoneAndAColourCountMustMatch) {
 }
 
 TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
-  const std::string root = "/work/shared/data/colour/";
-  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   // The avocado's glTF turns it 180 degrees about y in a node; its OBJ has that baked in.
   std::vector<Triangle> gltf, obj;
   const std::vector<SurfaceColour> colours = coloursOf(root + "avocado/Avocado_lite.gltf", &gltf);
@@ -141,7 +140,7 @@ using namespace test;
 
 TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
   if (std::system("command -v draco_encoder >/dev/null 2>&1") != 0)
-    GTEST_SKIP() << "draco_encoder is not on PATH";
+    FAIL() << "draco_encoder (Debian's draco, deploy/install-deps.sh) is not on PATH";
   const std::string ply =
       writeFile("dc.ply",
                 "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
