@@ -24,6 +24,7 @@ add_library(svodag_formats
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp
   svdag.cpp
+  svdag_prefix.cpp
 )
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats

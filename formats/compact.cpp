@@ -375,12 +375,7 @@ bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int dep
   return mask >> transformBrickBit(inverseTransform(world), bit) & 1;
 }
 
-std::shared_ptr<const Dag> decodeCompactLevels(int depth,
-                                               const std::vector<std::span<const uint8_t>>& levels,
-                                               const std::vector<uint64_t>& nodes,
-                                               const std::string& name, int& group) {
-  const SymDag dag = parseCompact(depth, levels, nodes, name);
-  group = groupSize(dag.group);
+std::shared_ptr<const Dag> expandReducedDag(const SymDag& dag, const std::string& name) {
   // About 48 bytes a plain node while it is expanded (pairs, words, order).
   const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
   return std::make_shared<const Dag>(plainDagOf(dag, uint64_t(0.5 * memory / 48), name));

@@ -122,13 +122,9 @@ SymDag parseCompactBuffer(std::span<const uint8_t> bytes, const std::string& nam
 bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int depth, uint32_t x,
                     uint32_t y, uint32_t z);
 
-// The levels of a version-2 file (parseSvdag): parsed, validated and
-// expanded to the plain DAG; `group` is set to the file's group size.
-// Error (Usage) when the plain DAG would take more than half of the memory.
-std::shared_ptr<const Dag> decodeCompactLevels(int depth,
-                                               const std::vector<std::span<const uint8_t>>& levels,
-                                               const std::vector<uint64_t>& nodes,
-                                               const std::string& name, int& group);
+// The plain DAG of a valid reduced DAG (a version-2 file's, parseSvdag):
+// Error (Usage) when it would take more than half of the memory.
+std::shared_ptr<const Dag> expandReducedDag(const SymDag& dag, const std::string& name);
 
 // Writes `dag` (canonical, not empty) as a version-2 .svdag of compact levels
 // under `group`, atomically; the metadata as writeSvdag takes it. Returns the

@@ -20,27 +20,13 @@
 #include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
+#include "formats/svdag_prefix.h"
 
 namespace svodag {
 
 using namespace svdag;
 
 namespace {
-
-[[noreturn]] void fail(const std::string& name, const std::string& where,
-                       const std::string& fault) {
-  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
-}
-
-std::string sectionName(uint32_t index, int depth) {
-  const int leafLevel = depth - 2;
-  std::string s = "section " + std::to_string(index);
-  if (static_cast<int>(index) < leafLevel)
-    return s + " (interior level " + std::to_string(index) + ")";
-  if (static_cast<int>(index) == leafLevel)
-    return s + " (leaf level " + std::to_string(index) + ")";
-  return s + " (metadata)";
-}
 
 template <class T>
 std::span<const uint8_t> asBytes(std::span<const T> items) {
@@ -49,13 +35,6 @@ std::span<const uint8_t> asBytes(std::span<const T> items) {
 
 uint64_t checksum(std::span<const uint8_t> bytes) {
   return XXH3_64bits(bytes.data(), bytes.size());
-}
-
-// Bit i is set when word i of an interior level starts a node.
-using NodeStarts = std::vector<uint64_t>;
-
-bool isNodeStart(const NodeStarts& starts, uint64_t word) {
-  return starts[word >> 6] >> (word & 63) & 1;
 }
 
 std::string metadataSizeFault(uint64_t bytes) {
@@ -174,233 +153,44 @@ std::string metadataFault(std::string_view text) {
   return shape.fault;
 }
 
-namespace {
-// The voxels a valid reduced DAG holds: a transform moves voxels, never adds any.
-uint64_t voxelsOf(const SymDag& dag) {
-  std::vector<uint64_t> below;
-  for (uint64_t mask : dag.leaves) below.push_back(uint64_t(std::popcount(mask)));
-  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
-    const SymLevel& level = dag.interior[size_t(l)];
-    std::vector<uint64_t> here(level.nodeCount(), 0);
-    for (uint64_t i = 0; i < level.nodeCount(); ++i)
-      for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c)
-        here[i] += below[level.children[c].node];
-    below = std::move(here);
-  }
-  return below.empty() ? 0 : below[0];
-}
-}  // namespace
-
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
                          bool expandCompact) {
   // Sections are read in place as u32 and u64 arrays.
   if (reinterpret_cast<uintptr_t>(bytes.data()) % kSectionAlignment != 0)
     throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
-  if (bytes.size() < sizeof(FileHeader))
-    fail(name, "header",
-         "file is truncated: " + std::to_string(bytes.size()) + " bytes, the header alone needs " +
-             std::to_string(sizeof(FileHeader)));
-  FileHeader header;
-  std::memcpy(&header, bytes.data(), sizeof header);
-  if (std::memcmp(header.magic, kMagic, sizeof kMagic) != 0) {
-    const bool textMode = bytes[1] == 'S' && bytes[2] == 'V' && bytes[3] == 'D';
-    fail(name, "header",
-         textMode ? "wrong magic bytes: the file was altered by a text-mode transfer (line endings "
-                    "or 8th bit)"
-                  : "wrong magic bytes: not a .svdag file");
-  }
-  // The version comes before the checksum: a later version may lay out its
-  // header differently, and "unknown version" is the useful message then.
-  if (header.version != kVersion && header.version != kVersionCompact)
-    fail(name, "header",
-         "unknown version " + std::to_string(header.version) + " (this reader knows versions " +
-             std::to_string(kVersion) + " and " + std::to_string(kVersionCompact) + ")");
-  const bool compactLevels = header.version == kVersionCompact;
-  if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
-    fail(name, "header", "checksum mismatch: the header is corrupt");
-  if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
-  if (header.depth < uint32_t(kMinDepth) || header.depth > uint32_t(kMaxDepth))
-    fail(name, "header",
-         "depth " + std::to_string(header.depth) + " outside [" + std::to_string(kMinDepth) + ", " +
-             std::to_string(kMaxDepth) + "]");
-  const int depth = static_cast<int>(header.depth);
-  SvdagContents out;
-  out.transform = {{header.origin[0], header.origin[1], header.origin[2]}, header.voxelSize};
-  if (!out.transform.isValid())
-    fail(name, "header", "world transform is not finite or voxel size is not positive");
-  const uint32_t levelCount = depth - 1;
-  if (header.sectionCount != levelCount + 1)
-    fail(name, "header",
-         std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) +
-             " needs " + std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) +
-             " levels and metadata)");
-  const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
-  if (bytes.size() < kTableOffset + tableBytes)
-    fail(name, "section table",
-         "file is truncated: " + std::to_string(bytes.size()) + " bytes, the table ends at byte " +
-             std::to_string(kTableOffset + tableBytes));
-  if (checksum(bytes.subspan(kTableOffset, tableBytes)) != header.tableChecksum)
-    fail(name, "section table", "checksum mismatch: the section table is corrupt");
-
-  std::vector<SectionEntry> table(header.sectionCount);
-  std::memcpy(table.data(), bytes.data() + kTableOffset, tableBytes);
+  // The prefix validator over the whole file, entry by entry and section by section.
+  SvdagPrefix prefix(bytes.first(std::min(bytes.size(), sizeof(FileHeader))), bytes.size(), name);
+  prefix.readTable(bytes.subspan(kTableOffset, prefix.tableEnd() - kTableOffset));
   std::vector<std::span<const uint8_t>> sections;
-  uint64_t previousEnd = kTableOffset + tableBytes;
-  for (uint32_t i = 0; i < header.sectionCount; ++i) {
-    const SectionEntry& e = table[i];
-    const std::string where = sectionName(i, depth);
-    uint32_t expectedKind = i + 1 < levelCount    ? kInteriorLevel
-                            : i + 1 == levelCount ? kLeafLevel
-                                                  : kMetadata;
-    if (compactLevels && expectedKind != kMetadata)
-      expectedKind = expectedKind == kInteriorLevel ? kCompactInteriorLevel : kCompactLeafLevel;
-    if (e.kind != expectedKind || e.level != (expectedKind == kMetadata ? 0 : i))
-      fail(name, where,
-           "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) + " where kind " +
-               std::to_string(expectedKind) + " is expected (levels root first, then metadata)");
-    // Sections follow each other with the least padding that aligns them, and
-    // the padding is zero: every byte of a valid file is checked.
-    const uint64_t expectedOffset =
-        (previousEnd + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
-    if (e.offset != expectedOffset)
-      fail(name, where,
-           "offset " + std::to_string(e.offset) + " where " + std::to_string(expectedOffset) +
-               " is expected (sections are packed in table order, 8-byte aligned)");
-    if (expectedOffset > bytes.size())
-      fail(name, where, "file is truncated before the section starts");
-    for (uint64_t at = previousEnd; at < expectedOffset; ++at)
-      if (bytes[at] != 0)
-        fail(name, where, "padding byte " + std::to_string(at) + " before the section is not zero");
-    if (e.length > bytes.size() - e.offset)
-      fail(name, where,
-           "file is truncated: the section of " + std::to_string(e.length) +
-               " bytes starts at byte " + std::to_string(e.offset) + " of a " +
-               std::to_string(bytes.size()) + "-byte file");
-    if (expectedKind != kMetadata && e.length == 0) fail(name, where, "the level is empty");
-    const uint64_t unit = expectedKind == kInteriorLevel                                    ? 4
-                          : expectedKind == kLeafLevel || expectedKind == kCompactLeafLevel ? 8
-                                                                                            : 1;
-    if (expectedKind == kMetadata && e.itemCount != e.length)
-      fail(name, where,
-           "item count " + std::to_string(e.itemCount) + " differs from the length " +
-               std::to_string(e.length));
-    // Before its bytes are hashed or copied.
-    if (expectedKind == kMetadata && e.length > kMaxMetadataBytes)
-      fail(name, where, metadataSizeFault(e.length));
-    if (e.length % unit != 0)
-      fail(name, where,
-           "length " + std::to_string(e.length) + " is not a multiple of " + std::to_string(unit));
-    auto section = bytes.subspan(e.offset, e.length);
-    if (checksum(section) != e.checksum)
-      fail(name, where, "checksum mismatch: the section is corrupt");
-    sections.push_back(section);
-    previousEnd = e.offset + e.length;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    prefix.checkEntry(i);
+    const uint64_t from = prefix.previousEnd(i);
+    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
   }
+  prefix.checkEnd();
+  prefix.addLevels(std::span(sections).first(size_t(prefix.levelCount())));
+  const std::optional<SymDag> reduced = prefix.checkWhole();
 
-  if (previousEnd != bytes.size())
-    fail(name, "end of file",
-         std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
-
-  out.dag.depth = depth;
-  std::optional<uint64_t> compactVoxels;  // counted on the reduced DAG when it is not expanded
-  if (compactLevels) {
-    std::vector<std::span<const uint8_t>> levels(sections.begin(), sections.begin() + levelCount);
-    std::vector<uint64_t> nodes;
-    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[l].itemCount);
+  SvdagContents out;
+  out.transform = prefix.transform();
+  out.voxelCount = prefix.header().voxelCount;
+  if (reduced) {
+    out.symmetryGroup = prefix.symmetryGroup();
+    out.compactLevels = prefix.compactLevels();
+    out.dag.depth = prefix.depth();
     if (expandCompact) {
-      out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
+      crashPoint("svdag-expand-compact");  // tests/compact_serve_test.sh: /meta never gets here
+      out.decoded = expandReducedDag(*reduced, name);
       out.dag = out.decoded->view();
-    } else {
-      const SymDag reduced = parseCompact(depth, levels, nodes, name);
-      out.symmetryGroup = groupSize(reduced.group);
-      compactVoxels = voxelsOf(reduced);
     }
-    out.compactLevels = levels;
   } else {
-    // Structure of every level: node headers, node counts, then the references.
-    std::vector<NodeStarts> starts(levelCount - 1);
-    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(l, depth);
-      std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(sections[l].data()),
-                                      sections[l].size() / 4);
-      starts[l].assign((words.size() + 63) / 64, 0);
-      uint64_t nodes = 0;
-      for (size_t at = 0; at < words.size(); ++nodes) {
-        if (words[at] >> 8 != 0)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   "): reserved header bits are set");
-        const uint32_t mask = childMaskOf(words[at]);
-        if (mask == 0)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   ") has no children");
-        const size_t length = 1 + std::popcount(mask);
-        if (length > words.size() - at)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   ") runs past the end of the level");
-        starts[l][at >> 6] |= uint64_t{1} << (at & 63);
-        at += length;
-      }
-      if (nodes != table[l].itemCount)
-        fail(name, where,
-             "holds " + std::to_string(nodes) + " nodes, the section table says " +
-                 std::to_string(table[l].itemCount));
-      if (l == 0 && nodes != 1)
-        fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
-      out.dag.interior.push_back(words);
-    }
-    {
-      const uint32_t l = levelCount - 1;
-      const std::string where = sectionName(l, depth);
-      out.dag.leaves = std::span<const uint64_t>(
-          reinterpret_cast<const uint64_t*>(sections[l].data()), sections[l].size() / 8);
-      if (out.dag.leaves.size() != table[l].itemCount)
-        fail(name, where,
-             "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
-                 std::to_string(table[l].itemCount));
-      for (size_t i = 0; i < out.dag.leaves.size(); ++i)
-        if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
-    }
-    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(l, depth);
-      const bool childIsLeaf = l + 2 == levelCount;
-      const uint64_t childSize =
-          childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
-      auto words = out.dag.interior[l];
-      uint64_t node = 0;
-      for (size_t at = 0; at < words.size(); ++node) {
-        const int children = std::popcount(childMaskOf(words[at]));
-        for (int c = 0; c < children; ++c) {
-          const uint32_t ref = words[at + 1 + c];
-          if (ref >= childSize)
-            fail(name, where,
-                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                     " is out of range (level " + std::to_string(l + 1) + " has " +
-                     std::to_string(childSize) + (childIsLeaf ? " leaves)" : " words)"));
-          if (!childIsLeaf && !isNodeStart(starts[l + 1], ref))
-            fail(name, where,
-                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                     " does not point to the start of a node of level " + std::to_string(l + 1));
-        }
-        at += 1 + children;
-      }
-    }
+    out.dag = prefix.plainLevels();
   }
-  out.voxelCount = compactVoxels ? *compactVoxels : countTree(out.dag).voxels;
-  if (out.voxelCount != header.voxelCount)
-    fail(name, "header",
-         "voxel count " + std::to_string(header.voxelCount) + " differs from the " +
-             std::to_string(out.voxelCount) + " voxels the levels hold");
-
-  auto meta = sections.back();
-  out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
-  if (const std::string fault = metadataFault(out.metadataJson); !fault.empty())
-    fail(name, sectionName(levelCount, depth), fault);
-  for (uint32_t l = 0; l < levelCount; ++l) out.levelChecksums.push_back(table[l].checksum);
+  out.metadataJson = prefix.checkMetadata(sections.back());
+  for (int l = 0; l < prefix.levelCount(); ++l)
+    out.levelChecksums.push_back(prefix.entry(l).checksum);
   out.fileBytes = bytes.size();
-  out.headerChecksum = header.headerChecksum;
+  out.headerChecksum = prefix.header().headerChecksum;
   return out;
 }
 

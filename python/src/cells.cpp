@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <bit>
 
+#include "render/compact_tree.h"
+
 namespace svodag::python {
 
 namespace {
@@ -20,64 +22,103 @@ constexpr int brickX(int b) { return (b & 1) | (b >> 3 & 1) << 1; }
 constexpr int brickY(int b) { return (b >> 1 & 1) | (b >> 4 & 1) << 1; }
 constexpr int brickZ(int b) { return (b >> 2 & 1) | (b >> 5 & 1) << 1; }
 
+// A version-1 file's levels as a tree of render/traverse.h's kind (the
+// compact one is render/compact_tree.h's): a reference is a word offset in
+// an interior level, then the leaf's mask, then one byte of it. The levels
+// were validated and are a copy or a mapping of a file that is checked for
+// changes afterwards, so references are followed as they are.
+class PlainTree {
+ public:
+  using Ref = uint64_t;
+  explicit PlainTree(const DagView& dag) : dag_(dag) {}
+  Ref root() const { return 0; }
+  uint32_t mask(int level, Ref node) const {
+    if (level < dag_.depth - 2) return childMaskOf(dag_.interior[size_t(level)][node]);
+    return level == dag_.depth - 2 ? detail::nonZeroBytes(node) : uint32_t(node);
+  }
+  Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= dag_.depth - 2) return node >> (8 * octant) & 0xff;
+    const uint32_t ref =
+        dag_.interior[size_t(level)][node + 1 + std::popcount(mask & ((1u << octant) - 1))];
+    return level + 1 < dag_.depth - 2 ? ref : dag_.leaves[ref];
+  }
+
+ private:
+  const DagView& dag_;
+};
+
 // emit(x, y, z) for each occupied cell of `level` inside `box`, in Morton
 // order: children in octant order, bricks bit by bit. Without Clip the box
 // is the whole grid and is not looked at (a third faster on every voxel).
-template <bool Clip, class Emit>
-void walkCells(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
-  const int depth = dag.depth;
-  const int lastInterior =
-      std::min(level, depth - 2) - 1;  // the child masks of this level are read last
-  auto brick = [&](uint64_t mask, int64_t x, int64_t y, int64_t z) {
-    if (level == depth) {
-      for (; mask != 0; mask &= mask - 1) {
+template <bool Clip, class Tree, class Emit>
+void walkCells(const Tree& tree, int depth, int level, const CellBox& box, Emit&& emit) {
+  auto visit = [&](auto& self, int l, typename Tree::Ref node, int64_t x, int64_t y,
+                   int64_t z) -> void {
+    if (l == depth - 2 && level == depth) {  // a brick's voxels, by their bits
+      for (uint64_t mask = node; mask != 0; mask &= mask - 1) {
         const int b = __builtin_ctzll(mask);
         const int64_t cx = x + brickX(b), cy = y + brickY(b), cz = z + brickZ(b);
         if (!Clip || inside(box, cx, cy, cz)) emit(cx, cy, cz);
       }
-    } else {  // depth - 1: a cell is one 2x2x2 octant of the brick, 8 bits of the mask
-      for (int c = 0; c < 8; ++c) {
-        const int64_t cx = x + (c & 1), cy = y + (c >> 1 & 1), cz = z + (c >> 2 & 1);
-        if ((mask >> (8 * c) & 0xff) != 0 && (!Clip || inside(box, cx, cy, cz))) emit(cx, cy, cz);
-      }
+      return;
     }
-  };
-  auto visit = [&](auto& self, int l, uint32_t word, int64_t x, int64_t y, int64_t z) -> void {
-    const uint32_t* node = dag.interior[l].data() + word;
+    const uint32_t mask = tree.mask(l, node);
     const int64_t half = int64_t{1} << (level - l - 1);  // a child's edge in cells
-    const uint32_t mask = childMaskOf(node[0]);
-    int ref = 1;
     for (int o = 0; o < 8; ++o) {
       if (!(mask >> o & 1)) continue;
-      const uint32_t child = node[ref++];
       const int64_t cx = x + (o & 1) * half, cy = y + (o >> 1 & 1) * half,
                     cz = z + (o >> 2 & 1) * half;
       if (Clip && !overlaps(box, cx, cy, cz, half)) continue;
-      if (l < lastInterior)
-        self(self, l + 1, child, cx, cy, cz);
-      else if (level <= depth - 2)
+      if (l + 1 == level)
         emit(cx, cy, cz);
       else
-        brick(dag.leaves[child], cx, cy, cz);
+        self(self, l + 1, tree.child(l, node, mask, o), cx, cy, cz);
     }
   };
-  visit(visit, 0, 0, 0, 0, 0);
+  visit(visit, 0, tree.root(), 0, 0, 0);
+}
+
+template <class Tree>
+bool occupied(const Tree& tree, int level, int64_t x, int64_t y, int64_t z) {
+  typename Tree::Ref node = tree.root();
+  for (int l = 0;; ++l) {
+    const int shift = level - l - 1;  // the bit of the cell coordinate that picks the octant
+    const int o = int(x >> shift & 1) | int(y >> shift & 1) << 1 | int(z >> shift & 1) << 2;
+    const uint32_t mask = tree.mask(l, node);
+    if (!(mask >> o & 1)) return false;
+    if (l + 1 == level) return true;
+    node = tree.child(l, node, mask, o);
+  }
+}
+
+// f(tree) on the levels' tree: plain, or compact in place.
+template <class F>
+auto onTree(const LoadedLevels& dag, F&& f) {
+  if (dag.compact.empty()) return f(PlainTree(*dag.plain));
+  // The tree takes the leaves last: an empty span stands for leaves not
+  // loaded, which a walk above the bricks never reads.
+  std::vector<std::span<const uint8_t>> levels(dag.compact.begin(), dag.compact.end());
+  if (int(levels.size()) < dag.depth - 1) levels.emplace_back();
+  return f(detail::CompactTree(dag.depth, levels));
 }
 
 template <class Emit>
-void walk(const DagView& dag, int level, const CellBox& box, Emit&& emit) {
+void walk(const LoadedLevels& dag, int level, const CellBox& box, Emit&& emit) {
   const int64_t n = int64_t{1} << level;
   bool whole = true;
   for (int a = 0; a < 3; ++a) whole = whole && box.lo[a] <= 0 && box.hi[a] >= n;
-  if (whole)
-    walkCells<false>(dag, level, box, emit);
-  else
-    walkCells<true>(dag, level, box, emit);
+  onTree(dag, [&](const auto& tree) {
+    if (whole)
+      walkCells<false>(tree, dag.depth, level, box, emit);
+    else
+      walkCells<true>(tree, dag.depth, level, box, emit);
+  });
 }
 
 }  // namespace
 
-void appendCells(const DagView& dag, int level, const CellBox& box, std::vector<int32_t>& xyz) {
+void appendCells(const LoadedLevels& dag, int level, const CellBox& box,
+                 std::vector<int32_t>& xyz) {
   walk(dag, level, box, [&](int64_t x, int64_t y, int64_t z) {
     xyz.push_back(int32_t(x));
     xyz.push_back(int32_t(y));
@@ -85,37 +126,23 @@ void appendCells(const DagView& dag, int level, const CellBox& box, std::vector<
   });
 }
 
-void markCells(const DagView& dag, int level, const CellBox& box, uint8_t* dense) {
+void markCells(const LoadedLevels& dag, int level, const CellBox& box, uint8_t* dense) {
   const int64_t ny = box.hi[1] - box.lo[1], nz = box.hi[2] - box.lo[2];
   walk(dag, level, box, [&](int64_t x, int64_t y, int64_t z) {
     dense[((x - box.lo[0]) * ny + (y - box.lo[1])) * nz + (z - box.lo[2])] = 1;
   });
 }
 
-bool cellOccupied(const DagView& dag, int level, int64_t x, int64_t y, int64_t z) {
+void cellsOccupied(const LoadedLevels& dag, int level,
+                   std::span<const std::array<int64_t, 3>> cells, bool* out) {
   const int64_t n = int64_t{1} << level;
-  if (x < 0 || y < 0 || z < 0 || x >= n || y >= n || z >= n) return false;
-  const int depth = dag.depth;
-  uint32_t word = 0;
-  for (int l = 0;; ++l) {
-    const uint32_t* node = dag.interior[l].data() + word;
-    const int shift = level - l - 1;  // the bit of the cell coordinate that picks the octant
-    const int o = int(x >> shift & 1) | int(y >> shift & 1) << 1 | int(z >> shift & 1) << 2;
-    const uint32_t mask = childMaskOf(node[0]);
-    if (!(mask >> o & 1)) return false;
-    if (level <= depth - 2 && l == level - 1) return true;
-    const uint32_t child = node[1 + std::popcount(mask & ((1u << o) - 1))];
-    if (l + 1 < depth - 2) {
-      word = child;
-      continue;
+  onTree(dag, [&](const auto& tree) {
+    for (size_t i = 0; i < cells.size(); ++i) {
+      const auto [x, y, z] = cells[i];
+      out[i] =
+          x >= 0 && y >= 0 && z >= 0 && x < n && y < n && z < n && occupied(tree, level, x, y, z);
     }
-    const uint64_t leaf = dag.leaves[child];
-    if (level == depth - 1)
-      return (leaf >> (8 * (int(x & 1) | int(y & 1) << 1 | int(z & 1) << 2)) & 0xff) != 0;
-    const int b = int(x & 1) | int(y & 1) << 1 | int(z & 1) << 2 | int(x >> 1 & 1) << 3 |
-                  int(y >> 1 & 1) << 4 | int(z >> 1 & 1) << 5;
-    return leaf >> b & 1;
-  }
+  });
 }
 
 }  // namespace svodag::python

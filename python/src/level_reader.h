@@ -1,8 +1,9 @@
 #pragma once
-// A .svdag file read level by level: the prefix reader of docs/format.md,
-// section 7. Opening validates the header, the section table and the
-// metadata; a level is validated (checksum, node structure, the references
-// into it) only when it is first asked for, and with it every level above.
+// A .svdag file (version 1 or 2) read level by level through the prefix
+// validator of formats/svdag_prefix.h (docs/format.md, sections 7 and 14).
+// Opening validates the header, the section table and the metadata; a level
+// is validated (checksum, node structure, the references into it) only when
+// it is first asked for, and with it every level above.
 // So a coarse level of a large file touches only the pages before it, or,
 // over HTTP, fetches only those bytes. The voxel count (step 29) is checked
 // once the last level is loaded.
@@ -16,7 +17,7 @@
 #include "core/dag.h"
 #include "core/world.h"
 #include "formats/file_mapping.h"
-#include "formats/svdag_layout.h"
+#include "formats/svdag_prefix.h"
 
 namespace svodag::python {
 
@@ -57,49 +58,44 @@ class LevelReader {
   // for them); `name` names the file in errors (Error, kind Format).
   LevelReader(std::unique_ptr<ByteSource> source, std::string name);
 
-  const std::string& name() const { return name_; }
-  int depth() const { return int(header_.depth); }
-  int levelCount() const { return depth() - 1; }  // interior levels and the leaf level
-  WorldTransform transform() const;
-  uint64_t voxelCount() const { return header_.voxelCount; }
+  const std::string& name() const { return prefix_->name(); }
+  int depth() const { return prefix_->depth(); }
+  int levelCount() const { return prefix_->levelCount(); }  // interior levels and the leaf level
+  WorldTransform transform() const { return prefix_->transform(); }
+  uint64_t voxelCount() const { return prefix_->header().voxelCount; }
   uint64_t fileBytes() const { return source_->size(); }
   const std::string& metadataJson() const { return metadata_; }
+  // A version-2 file: compact levels, reduced under symmetryGroup()
+  // transforms (known once level 0 is loaded).
+  bool compact() const { return prefix_->compact(); }
+  int symmetryGroup() const { return prefix_->symmetryGroup(); }
   // Nodes (leaves for the last) per level, root first, as the table says.
   std::vector<uint64_t> nodesPerLevel() const;
   // The bytes a reader needs for levels 0 .. count-1: header, table, levels.
-  uint64_t prefixBytes(int count) const;
+  uint64_t prefixBytes(int count) const { return prefix_->sectionEnd(count - 1); }
 
   // Validates levels 0 .. count-1 (1 <= count <= levelCount()) that are not
   // yet, and every reference between them; the whole file when count is
-  // levelCount(), its voxel count included.
+  // levelCount(), its voxel count (and a compact file's canonical form) included.
   void load(int count);
-  int loaded() const { return loaded_; }
-  // Levels 0 .. loaded()-1: the interior ones, and the leaves once loaded.
-  const DagView& view() const { return view_; }
+  int loaded() const { return prefix_->levelsAdded(); }
+  // Levels 0 .. loaded()-1: the interior ones, and the leaves once loaded;
+  // of a version-1 file as a DagView, of a version-2 file as its sections.
+  const DagView& view() const { return prefix_->plainLevels(); }
+  const std::vector<std::span<const uint8_t>>& compactLevels() const {
+    return prefix_->compactLevels();
+  }
   void throwIfChanged() const { source_->throwIfChanged(); }
 
  private:
-  [[noreturn]] void fail(const std::string& where, const std::string& fault) const;
-  std::string sectionName(int index) const;
-  uint64_t sectionEnd(int index) const { return table_[index].offset + table_[index].length; }
-  // The end of the table for section 0, else the end of the section before.
-  uint64_t previousEnd(int index) const;
-  // Padding before section i (in `bytes`, which starts at previousEnd(i)) and its checksum.
-  std::span<const uint8_t> checkSection(int index, std::span<const uint8_t> fromPreviousEnd) const;
-  void checkInterior(int level, std::span<const uint32_t> words);
-  void checkLeaves(int level, std::span<const uint64_t> leaves);
-  void checkReferences(int level) const;  // of level-1 into level
+  // Runs a check of the prefix validator; a fault on a file that changed is its change.
+  template <class Check>
+  auto checked(Check&& check) const -> decltype(check());
 
   std::unique_ptr<ByteSource> source_;
-  std::string name_;
-  svdag::FileHeader header_{};
-  std::vector<svdag::SectionEntry> table_;
+  std::unique_ptr<SvdagPrefix> prefix_;  // the one validator (formats/svdag_prefix.h)
   std::string metadata_;
-  int loaded_ = 0;
-  DagView view_;
   std::deque<std::vector<uint64_t>> copies_;  // the levels validated, when the source may change
-  std::vector<uint64_t>
-      starts_;  // bit w set when word w of the last loaded interior level starts a node
 };
 
 }  // namespace svodag::python

@@ -20,6 +20,7 @@
 #include "core/error.h"
 #include "core/parallel.h"
 #include "level_reader.h"
+#include "render/compact_trace.h"
 #include "render/trace.h"
 
 namespace py = pybind11;
@@ -95,6 +96,13 @@ class NativeDag {
 
   const LevelReader& reader() const { return *reader_; }
 
+  // A version-2 file's group size (level 0 holds it), 0 for version 1.
+  int symmetryGroup() {
+    if (!reader_->compact()) return 0;
+    load(1);
+    return reader_->symmetryGroup();
+  }
+
   void load(int count) {
     py::gil_scoped_release release;
     std::lock_guard lock(mutex_);
@@ -136,7 +144,7 @@ class NativeDag {
     if (level == reader_->depth() && !boxArg) xyz->reserve(3 * reader_->voxelCount());
     {
       py::gil_scoped_release release;
-      appendCells(reader_->view(), level, box, *xyz);
+      appendCells(levels(), level, box, *xyz);
       reader_->throwIfChanged();
     }
     return py::array_t<int32_t>({py::ssize_t(xyz->size() / 3), py::ssize_t(3)}, xyz->data(), owner);
@@ -161,7 +169,7 @@ class NativeDag {
     {
       py::gil_scoped_release release;
       std::memset(cells, 0, size_t(out.size()));
-      markCells(reader_->view(), level, box, cells);
+      markCells(levels(), level, box, cells);
       reader_->throwIfChanged();
     }
     return out;
@@ -178,16 +186,15 @@ class NativeDag {
     const double cell = std::ldexp(t.voxelSize, reader_->depth() - level);
     {
       py::gil_scoped_release release;
+      std::vector<std::array<int64_t, 3>> cells(n);
       for (size_t i = 0; i < n; ++i) {
-        int64_t c[3];
-        bool finite = true;
         for (int a = 0; a < 3; ++a) {
           const double v = std::floor((p[3 * i + a] - t.origin[a]) / cell);
-          finite = finite && std::isfinite(v) && std::abs(v) < 0x1p62;
-          c[a] = finite ? int64_t(v) : -1;
+          const bool finite = std::isfinite(v) && std::abs(v) < 0x1p62;
+          cells[i][a] = finite ? int64_t(v) : -1;  // -1: outside the grid
         }
-        result[i] = finite && cellOccupied(reader_->view(), level, c[0], c[1], c[2]);
       }
+      cellsOccupied(levels(), level, cells, result);
       reader_->throwIfChanged();
     }
     return out;
@@ -264,8 +271,16 @@ class NativeDag {
   const Tracer& dagTracer() {
     py::gil_scoped_release release;
     std::lock_guard lock(mutex_);
-    if (!tracer_) tracer_ = makeDagTracer(reader_->view(), DagLayout::InPlace);
+    // A compact file's levels are traced where they lie, not expanded.
+    if (!tracer_)
+      tracer_ = reader_->compact() ? makeCompactTracer(reader_->depth(), reader_->compactLevels())
+                                   : makeDagTracer(reader_->view(), DagLayout::InPlace);
     return *tracer_;
+  }
+
+  // The levels loaded, for the walks of cells.h.
+  LoadedLevels levels() const {
+    return {reader_->depth(), &reader_->view(), reader_->compactLevels()};
   }
 
   std::unique_ptr<LevelReader> reader_;
@@ -308,6 +323,8 @@ PYBIND11_MODULE(_svodag, m) {
           "metadata_json", [](const NativeDag& d) { return py::bytes(d.reader().metadataJson()); })
       .def_property_readonly("nodes_per_level",
                              [](const NativeDag& d) { return d.reader().nodesPerLevel(); })
+      .def_property_readonly("compact", [](const NativeDag& d) { return d.reader().compact(); })
+      .def_property_readonly("symmetry_group", &NativeDag::symmetryGroup)
       .def_property_readonly("levels_loaded",
                              [](const NativeDag& d) { return d.reader().loaded(); })
       .def("prefix_bytes",

@@ -6,8 +6,10 @@ in the environment: SVODAG_CLI, SVODAG_SERVE, SVODAG_REFERENCE (the C++
 reference of python/tests/reference.cpp) and SVODAG_SOURCE_DIR.
 """
 
+import contextlib
 import glob
 import os
+import re
 import subprocess
 
 import pytest
@@ -60,3 +62,20 @@ def built(cli, tmp_path_factory):
         return cache[key]
 
     return make
+
+
+@contextlib.contextmanager
+def serving(serve, root):
+    """A svodag-serve on a free loopback port serving `root`: yields its base URL."""
+    process = subprocess.Popen([serve, "--root", str(root), "--port", "0"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    line = process.stdout.readline()  # printed once it accepts connections
+    m = re.search(r"listening on (http://127\.0\.0\.1:\d+)", line)
+    if not m:
+        process.kill()
+        pytest.fail(f"svodag-serve did not start: {line!r} {process.stderr.read()}")
+    try:
+        yield m.group(1)
+    finally:
+        process.terminate()
+        process.wait(timeout=30)

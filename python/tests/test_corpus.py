@@ -4,7 +4,6 @@ one with the fault EXPECTED.tsv names, in the words `svodag verify` uses,
 and accept the good ones."""
 
 import os
-import struct
 import subprocess
 
 import pytest
@@ -20,25 +19,11 @@ def cases():
     return [(name, fault[0] if fault else "") for name, *fault in rows]
 
 
-def version_of(path):
-    with open(path, "rb") as f:
-        head = f.read(12)
-    if len(head) < 12 or head[:8] != b"\x89SVD\r\n\x1a\n":
-        return None
-    return struct.unpack_from("<I", head, 8)[0]
-
-
 @pytest.mark.parametrize("name, fault", cases(), ids=[name for name, _ in cases()])
 def test_the_corpus(cli, name, fault):
     path = os.path.join(CORPUS, name)
-    if version_of(path) not in (None, 1):
-        # Version 2 (compact levels, docs/compact.md) is not read from Python
-        # yet: such a file, valid or not, is refused as a format error that
-        # names its version, never read as something else.
-        with pytest.raises(svodag.Error, match="unknown version") as refused:
-            svodag.open(path).load()
-        assert refused.value.exit_code == 4
-        return
+    # Versions 1 and 2 (compact levels) alike: the one prefix validator
+    # (formats/svdag_prefix.h) that svodag verify runs too.
     try:
         svodag.open(path).load()
         got = None

@@ -183,7 +183,11 @@ def verify_message(cli, path):
 
 
 def test_a_damaged_level_is_an_error_naming_it_when_read(cli, built, tmp_path):
-    good = built(meshes()[0], DEPTH)
+    check_a_damaged_level(cli, built(meshes()[0], DEPTH), tmp_path)
+
+
+def check_a_damaged_level(cli, good, tmp_path):
+    """A byte of level 4 of `good` (either version) flipped: read when level 5 is asked for, not before."""
     bad = str(tmp_path / "bad.svdag")
     shutil.copy(good, bad)
     offset, length = section(bad, 4)

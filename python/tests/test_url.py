@@ -1,5 +1,5 @@
 """svodag.open on http:// URLs, against a live svodag-serve: range requests
-that fetch only the levels asked for."""
+that fetch only the levels asked for, of a plain file and of a compact one."""
 
 import os
 import re
@@ -10,31 +10,29 @@ import numpy as np
 import pytest
 
 import svodag
-from conftest import meshes
+from conftest import meshes, run, serving
 
 
 @pytest.fixture(scope="module")
-def server(serve, built, tmp_path_factory):
+def server(cli, serve, built, tmp_path_factory):
     root = tmp_path_factory.mktemp("dags")
     shutil.copy(built(meshes()[0], 10), root / "bunny.svdag")
-    process = subprocess.Popen([serve, "--root", str(root), "--port", "0"], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    line = process.stdout.readline()  # printed once it accepts connections
-    m = re.search(r"listening on (http://127\.0\.0\.1:\d+)", line)
-    if not m:
-        process.kill()
-        pytest.fail(f"svodag-serve did not start: {line!r} {process.stderr.read()}")
-    yield m.group(1), root
-    process.terminate()
-    process.wait(timeout=30)
+    # The same voxels as a compact (version-2) file, read in place.
+    run(cli, "convert", str(root / "bunny.svdag"), "-o", str(root / "bunny-compact.svdag"), "--encoding", "compact")
+    with serving(serve, root) as base:
+        yield base, root
 
 
-def test_a_coarse_level_fetches_only_its_prefix(server):
+@pytest.mark.parametrize("id", ["bunny", "bunny-compact"])
+def test_a_coarse_level_fetches_only_its_prefix(server, id):
     base, root = server
     local = svodag.open(root / "bunny.svdag")
-    dag = svodag.open(f"{base}/v1/dags/bunny")
+    dag = svodag.open(f"{base}/v1/dags/{id}")
+    assert dag.encoding == ("compact" if id == "bunny-compact" else "plain")
     assert dag.depth == local.depth == 10 and dag.voxel_count == local.voxel_count
-    assert dag.metadata == local.metadata and dag.nodes_per_level == local.nodes_per_level
+    assert dag.metadata == local.metadata
+    if id == "bunny":
+        assert dag.nodes_per_level == local.nodes_per_level
     opened = dag.bytes_fetched  # header, table, metadata
     coarse = dag.voxels(5)
     assert np.array_equal(coarse, local.voxels(5))

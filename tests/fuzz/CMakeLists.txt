@@ -35,6 +35,7 @@ endif()
 set(fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
+  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
@@ -46,6 +47,7 @@ set(fuzz_sources
 set(fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/svdag.h
   ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
+  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.h
   ${PROJECT_SOURCE_DIR}/formats/compact.h
   ${PROJECT_SOURCE_DIR}/core/symmetry.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h

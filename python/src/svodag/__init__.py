@@ -112,8 +112,21 @@ class Dag:
 
     @property
     def nodes_per_level(self) -> list:
-        """DAG nodes per level as the file's table says, root first, leaves (4x4x4 bricks) last."""
+        """DAG nodes per level as the file's table says, root first, leaves (4x4x4 bricks) last.
+
+        A compact file's are its reduced nodes (one per class under its symmetry group).
+        """
         return list(self._native.nodes_per_level)
+
+    @property
+    def encoding(self) -> str:
+        """"plain" (a version-1 file) or "compact" (version 2: levels reduced under cube symmetries, read in place)."""
+        return "compact" if self._native.compact else "plain"
+
+    @property
+    def symmetry_group(self) -> int:
+        """A compact file's group of cube transforms (8 reflections or all 48); 0 for a plain file."""
+        return self._native.symmetry_group
 
     @property
     def voxel_count(self) -> int:
@@ -132,7 +145,7 @@ class Dag:
 
     @property
     def attributes(self) -> dict:
-        """Per-voxel attributes the file holds, by name. Version 1 files hold none: {}."""
+        """Per-voxel attributes the file holds, by name. Files without attribute sections hold none: {}."""
         return {}
 
     @property

@@ -1,0 +1,391 @@
+#include "formats/svdag_prefix.h"
+
+#include <xxhash.h>
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cstring>
+
+#include "core/error.h"
+#include "formats/compact.h"
+#include "formats/svdag.h"
+
+namespace svodag {
+
+using namespace svdag;
+
+namespace {
+
+uint64_t checksum(std::span<const uint8_t> bytes) {
+  return XXH3_64bits(bytes.data(), bytes.size());
+}
+std::string str(uint64_t v) { return std::to_string(v); }
+
+uint64_t alignUp(uint64_t at) {
+  return (at + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
+}
+
+bool bitSet(const std::vector<uint64_t>& bits, uint64_t i) { return bits[i >> 6] >> (i & 63) & 1; }
+
+// The voxels a valid reduced DAG holds: a transform moves voxels, never adds any.
+uint64_t voxelsOf(const SymDag& dag) {
+  std::vector<uint64_t> below;
+  for (uint64_t mask : dag.leaves) below.push_back(uint64_t(std::popcount(mask)));
+  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
+    const SymLevel& level = dag.interior[size_t(l)];
+    std::vector<uint64_t> here(level.nodeCount(), 0);
+    for (uint64_t i = 0; i < level.nodeCount(); ++i)
+      for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c)
+        here[i] += below[level.children[c].node];
+    below = std::move(here);
+  }
+  return below.empty() ? 0 : below[0];
+}
+
+// The nodes of a compact interior level (section 14) in stored order:
+// node(at) for each node's byte offset, then reference(at, value) for each
+// of its references; a node cut short or empty is `fault(at, why)`.
+template <class Fault, class Node, class Reference>
+void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node,
+                      Reference&& reference) {
+  const CompactLevelView view(level);
+  const std::array<uint64_t, 4> width = {0, level[0], level[1], level[2]};
+  const uint64_t end = view.size();
+  for (uint64_t at = 0; at < end;) {
+    if (end - at < 2) fault(at, " is cut short");
+    const uint32_t header = view.header(at);
+    if (header == 0) fault(at, " is empty");
+    node(at);
+    uint64_t bit = 8 * at + 16;  // the bit after the header
+    for (int o = 0; o < 8; ++o) {
+      const int code = int(header >> (2 * o) & 3);
+      if (code == 0) continue;
+      if (8 * end - bit < width[code]) fault(at, " is cut short");
+      reference(at, view.reference(at, header, o));
+      bit += width[code];
+    }
+    at = (bit + 7) / 8;
+  }
+}
+
+}  // namespace
+
+SvdagPrefix::SvdagPrefix(std::span<const uint8_t> header, uint64_t fileBytes, std::string name)
+    : name_(std::move(name)), fileBytes_(fileBytes) {
+  if (fileBytes < sizeof(FileHeader))
+    fail("header", "file is truncated: " + str(fileBytes) + " bytes, the header alone needs " +
+                       str(sizeof(FileHeader)));
+  std::memcpy(&header_, header.data(), sizeof header_);
+  if (std::memcmp(header_.magic, kMagic, sizeof kMagic) != 0) {
+    const bool textMode = header[1] == 'S' && header[2] == 'V' && header[3] == 'D';
+    fail("header", textMode ? "wrong magic bytes: the file was altered by a text-mode transfer "
+                              "(line endings or 8th bit)"
+                            : "wrong magic bytes: not a .svdag file");
+  }
+  // The version comes before the checksum: a later version may lay out its
+  // header differently, and "unknown version" is the useful message then.
+  if (header_.version != kVersion && header_.version != kVersionCompact)
+    fail("header", "unknown version " + str(header_.version) + " (this reader knows versions " +
+                       str(kVersion) + " and " + str(kVersionCompact) + ")");
+  if (checksum(header.first(offsetof(FileHeader, headerChecksum))) != header_.headerChecksum)
+    fail("header", "checksum mismatch: the header is corrupt");
+  if (header_.flags != 0) fail("header", "unknown flags " + str(header_.flags));
+  if (header_.depth < uint32_t(kMinDepth) || header_.depth > uint32_t(kMaxDepth))
+    fail("header", "depth " + str(header_.depth) + " outside [" + str(kMinDepth) + ", " +
+                       str(kMaxDepth) + "]");
+  if (!transform().isValid())
+    fail("header", "world transform is not finite or voxel size is not positive");
+  const uint32_t levels = header_.depth - 1;
+  if (header_.sectionCount != levels + 1)
+    fail("header", str(header_.sectionCount) + " sections, depth " + str(header_.depth) +
+                       " needs " + str(levels + 1) + " (" + str(levels) + " levels and metadata)");
+  if (fileBytes < tableEnd())
+    fail("section table", "file is truncated: " + str(fileBytes) +
+                              " bytes, the table ends at byte " + str(tableEnd()));
+  plain_.depth = depth();
+  // Never reallocated: a reader may walk the levels added while another adds more.
+  plain_.interior.reserve(size_t(levelCount()));
+  compact_.reserve(size_t(levelCount()));
+}
+
+void SvdagPrefix::fail(const std::string& where, const std::string& fault) const {
+  throw Error(ErrorKind::Format, name_ + ": " + where + ": " + fault);
+}
+
+std::string SvdagPrefix::sectionName(int index) const {
+  const std::string s = "section " + str(uint64_t(index));
+  if (index < levelCount() - 1) return s + " (interior level " + str(uint64_t(index)) + ")";
+  if (index == levelCount() - 1) return s + " (leaf level " + str(uint64_t(index)) + ")";
+  return s + " (metadata)";
+}
+
+WorldTransform SvdagPrefix::transform() const {
+  return {{header_.origin[0], header_.origin[1], header_.origin[2]}, header_.voxelSize};
+}
+
+uint64_t SvdagPrefix::tableEnd() const {
+  return kTableOffset + uint64_t{header_.sectionCount} * sizeof(SectionEntry);
+}
+
+void SvdagPrefix::readTable(std::span<const uint8_t> table) {
+  if (checksum(table) != header_.tableChecksum)
+    fail("section table", "checksum mismatch: the section table is corrupt");
+  table_.resize(header_.sectionCount);
+  std::memcpy(table_.data(), table.data(), table.size());
+}
+
+uint64_t SvdagPrefix::previousEnd(int index) const {
+  return index == 0 ? tableEnd() : sectionEnd(index - 1);
+}
+
+void SvdagPrefix::checkEntry(int index) const {
+  const SectionEntry& e = entry(index);
+  const std::string where = sectionName(index);
+  uint32_t kind = index + 1 < levelCount()    ? kInteriorLevel
+                  : index + 1 == levelCount() ? kLeafLevel
+                                              : kMetadata;
+  if (compact() && kind != kMetadata)
+    kind = kind == kInteriorLevel ? kCompactInteriorLevel : kCompactLeafLevel;
+  if (e.kind != kind || e.level != (kind == kMetadata ? 0u : uint32_t(index)))
+    fail(where, "kind " + str(e.kind) + " level " + str(e.level) + " where kind " + str(kind) +
+                    " is expected (levels root first, then metadata)");
+  // Sections follow each other with the least padding that aligns them, and
+  // the padding is zero: every byte of a valid file is checked.
+  const uint64_t expected = alignUp(previousEnd(index));
+  if (e.offset != expected)
+    fail(where, "offset " + str(e.offset) + " where " + str(expected) +
+                    " is expected (sections are packed in table order, 8-byte aligned)");
+  if (expected > fileBytes_) fail(where, "file is truncated before the section starts");
+  if (e.length > fileBytes_ - e.offset)
+    fail(where, "file is truncated: the section of " + str(e.length) + " bytes starts at byte " +
+                    str(e.offset) + " of a " + str(fileBytes_) + "-byte file");
+  if (kind != kMetadata && e.length == 0) fail(where, "the level is empty");
+  if (kind == kMetadata && e.itemCount != e.length)
+    fail(where, "item count " + str(e.itemCount) + " differs from the length " + str(e.length));
+  // Before its bytes are hashed or copied.
+  if (kind == kMetadata && e.length > kMaxMetadataBytes)
+    fail(where, "metadata of " + str(e.length) + " bytes is larger than the limit of " +
+                    str(kMaxMetadataBytes));
+  const uint64_t unit = kind == kInteriorLevel                            ? 4
+                        : kind == kLeafLevel || kind == kCompactLeafLevel ? 8
+                                                                          : 1;
+  if (e.length % unit != 0)
+    fail(where, "length " + str(e.length) + " is not a multiple of " + str(unit));
+}
+
+void SvdagPrefix::checkEnd() const {
+  const uint64_t end = sectionEnd(sectionCount() - 1);
+  if (end != fileBytes_)
+    fail("end of file", str(fileBytes_ - end) + " bytes follow the last section");
+}
+
+std::span<const uint8_t> SvdagPrefix::checkSection(int index,
+                                                   std::span<const uint8_t> fromPreviousEnd) const {
+  const SectionEntry& e = entry(index);
+  const uint64_t start = previousEnd(index);
+  for (uint64_t at = start; at < e.offset; ++at)
+    if (fromPreviousEnd[at - start] != 0)
+      fail(sectionName(index), "padding byte " + str(at) + " before the section is not zero");
+  const auto section = fromPreviousEnd.subspan(e.offset - start, e.length);
+  if (checksum(section) != e.checksum)
+    fail(sectionName(index), "checksum mismatch: the section is corrupt");
+  return section;
+}
+
+std::string SvdagPrefix::checkMetadata(std::span<const uint8_t> section) const {
+  std::string text(reinterpret_cast<const char*>(section.data()), section.size());
+  if (const std::string fault = metadataFault(text); !fault.empty())
+    fail(sectionName(levelCount()), fault);
+  return text;
+}
+
+void SvdagPrefix::addLevels(std::span<const std::span<const uint8_t>> sections) {
+  const int first = added_;
+  if (first + int(sections.size()) > levelCount())
+    throw Error(ErrorKind::Internal, name_ + ": more levels added than the file has");
+  try {
+    // A version-2 level's prefix first, all of them: a group byte that
+    // differs is named as such, before the nodes it would misread.
+    if (compact())
+      for (size_t i = 0; i < sections.size(); ++i)
+        if (first + int(i) + 1 < levelCount()) checkCompactPrefix(first + int(i), sections[i]);
+    for (size_t i = 0; i < sections.size(); ++i) {
+      if (compact())
+        addCompactLevel(first + int(i), sections[i]);
+      else
+        addPlainLevel(first + int(i), sections[i]);
+      added_ = first + int(i) + 1;
+    }
+  } catch (...) {
+    // As before the call: asked again, the levels are checked again and fail again.
+    added_ = first;
+    plain_.interior.resize(std::min(plain_.interior.size(), size_t(first)));
+    if (first < levelCount()) plain_.leaves = {};
+    compact_.resize(std::min(compact_.size(), size_t(first)));
+    throw;
+  }
+}
+
+// Version 1 (section 7, steps 20-28).
+void SvdagPrefix::addPlainLevel(int level, std::span<const uint8_t> section) {
+  const std::string where = sectionName(level);
+  const uint64_t items = entry(level).itemCount;
+  if (level + 1 == levelCount()) {
+    const std::span<const uint64_t> leaves(reinterpret_cast<const uint64_t*>(section.data()),
+                                           section.size() / 8);
+    if (leaves.size() != items)
+      fail(where, "holds " + str(leaves.size()) + " leaves, the section table says " + str(items));
+    for (size_t i = 0; i < leaves.size(); ++i)
+      if (leaves[i] == 0) fail(where, "leaf " + str(i) + " is empty");
+    plain_.leaves = leaves;
+  } else {
+    const std::span<const uint32_t> words(reinterpret_cast<const uint32_t*>(section.data()),
+                                          section.size() / 4);
+    std::vector<uint64_t> starts((words.size() + 63) / 64, 0);
+    uint64_t nodes = 0;
+    for (size_t at = 0; at < words.size(); ++nodes) {
+      const std::string node = "node " + str(nodes) + " (word " + str(at) + ")";
+      if (words[at] >> 8 != 0) fail(where, node + ": reserved header bits are set");
+      const uint32_t mask = childMaskOf(words[at]);
+      if (mask == 0) fail(where, node + " has no children");
+      const size_t length = 1 + std::popcount(mask);
+      if (length > words.size() - at) fail(where, node + " runs past the end of the level");
+      starts[at >> 6] |= uint64_t{1} << (at & 63);
+      at += length;
+    }
+    if (nodes != items)
+      fail(where, "holds " + str(nodes) + " nodes, the section table says " + str(items));
+    if (level == 0 && nodes != 1)
+      fail(where, "the root level holds " + str(nodes) + " nodes instead of 1");
+    plain_.interior.push_back(words);
+    starts_ = std::move(starts);  // the references into this level must hit it
+    if (level > 0) checkPlainReferences(level);
+    return;
+  }
+  if (level > 0) checkPlainReferences(level);
+}
+
+void SvdagPrefix::checkPlainReferences(int level) const {
+  const int parent = level - 1;
+  const std::string where = sectionName(parent);
+  const bool childIsLeaf = level + 1 == levelCount();
+  const uint64_t childSize = childIsLeaf ? plain_.leaves.size() : plain_.interior[level].size();
+  const auto words = plain_.interior[size_t(parent)];
+  uint64_t node = 0;
+  for (size_t at = 0; at < words.size(); ++node) {
+    const int children = std::popcount(childMaskOf(words[at]));
+    for (int c = 0; c < children; ++c) {
+      const uint32_t ref = words[at + 1 + c];
+      if (ref >= childSize)
+        fail(where, "node " + str(node) + ": child reference " + str(ref) +
+                        " is out of range (level " + str(uint64_t(level)) + " has " +
+                        str(childSize) + (childIsLeaf ? " leaves)" : " words)"));
+      if (!childIsLeaf && !bitSet(starts_, ref))
+        fail(where, "node " + str(node) + ": child reference " + str(ref) +
+                        " does not point to the start of a node of level " + str(uint64_t(level)));
+    }
+    at += 1 + children;
+  }
+}
+
+// Version 2 (section 14): what a walk of levels 0..level needs; the
+// canonical form needs every level (checkWhole). The faults read as
+// parseCompact's.
+std::string SvdagPrefix::compactWhere(int level) const {
+  return level + 1 == levelCount() ? "leaf level " + str(uint64_t(level))
+                                   : "level " + str(uint64_t(level));
+}
+
+void SvdagPrefix::checkCompactPrefix(int level, std::span<const uint8_t> bytes) {
+  const std::string where = compactWhere(level);
+  if (bytes.size() < compact::kLevelPrefixBytes) fail(where, "shorter than its 8-byte prefix");
+  if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
+        bytes[2] <= compact::kMaxReferenceBits))
+    fail(where, "reference widths " + str(bytes[0]) + ", " + str(bytes[1]) + ", " + str(bytes[2]) +
+                    " are not increasing within 1..64 bits");
+  if (level == 0) group_ = bytes[3];
+  if (group_ != int(SymmetryGroup::Reflections) && group_ != int(SymmetryGroup::Full))
+    fail(where, "symmetry group of " + str(uint64_t(group_)) + " transforms is unknown (8 or 48)");
+  if (bytes[3] != group_) fail(where, "symmetry group differs from the root level's");
+  if (level > 0 && bytes[4] != 0) fail(where, "a root transform below the root level");
+  for (int b = 5; b < 8; ++b)
+    if (bytes[b] != 0) fail(where, "prefix byte " + str(uint64_t(b)) + " is not zero");
+  if (level == 0 && bytes[4] >= group_)
+    fail("compact DAG", "not canonical: root transform " + str(bytes[4]) + " is not in the group");
+}
+
+void SvdagPrefix::addCompactLevel(int level, std::span<const uint8_t> section) {
+  const std::string where = compactWhere(level);
+  const uint64_t items = entry(level).itemCount;
+  if (level + 1 == levelCount()) {
+    if (section.size() / 8 != items)
+      fail(where, str(section.size() / 8) + " leaves, the table says " + str(items));
+    if (items > UINT32_MAX) fail(where, "more than 2^32-1 leaves");
+    compact_.push_back(section);
+    if (level > 0) checkCompactReferences(level);
+    return;
+  }
+  const auto bytes = section;
+  const uint64_t transformMask = (uint64_t{1} << transformBits(SymmetryGroup(group_))) - 1;
+  std::vector<uint64_t> starts((bytes.size() + 63) / 64, 0);
+  uint64_t nodes = 0;
+  walkCompactNodes(
+      bytes, [&](uint64_t at, const char* why) { fail(where, "node at byte " + str(at) + why); },
+      [&](uint64_t at) {
+        if (++nodes > UINT32_MAX) fail(where, "more than 2^32-1 nodes");
+        starts[at >> 6] |= uint64_t{1} << (at & 63);
+      },
+      [&](uint64_t at, uint64_t value) {
+        if ((value & transformMask) >= uint64_t(group_))
+          fail(where, "node at byte " + str(at) + ": transform " + str(value & transformMask) +
+                          " is not in the group");
+      });
+  if (nodes != items) fail(where, str(nodes) + " nodes, the table says " + str(items));
+  if (nodes == 0) fail(where, "holds no node");
+  if (level == 0 && nodes != 1) fail(where, "the root level must hold exactly one node");
+  compact_.push_back(section);
+  starts_ = std::move(starts);  // the references into this level must hit it
+  if (level > 0) checkCompactReferences(level);
+}
+
+void SvdagPrefix::checkCompactReferences(int level) const {
+  const int parent = level - 1;
+  const std::string where = compactWhere(parent);
+  const bool childIsLeaf = level + 1 == levelCount();
+  const int transformBitCount = transformBits(SymmetryGroup(group_));
+  const uint64_t leaves = entry(level).itemCount;
+  walkCompactNodes(
+      compact_[size_t(parent)], [&](uint64_t, const char*) {}, [](uint64_t) {},
+      [&](uint64_t at, uint64_t value) {
+        const uint64_t position = value >> transformBitCount;
+        if (childIsLeaf && position >= leaves)
+          fail(where, "node at byte " + str(at) + ": leaf " + str(position) + " is out of range");
+        if (!childIsLeaf &&
+            (position >= uint64_t(starts_.size()) * 64 || !bitSet(starts_, position)))
+          fail(where, "node at byte " + str(at) + ": reference " + str(position) +
+                          " is not the start of a node of the level below");
+      });
+}
+
+std::optional<SymDag> SvdagPrefix::checkWhole() {
+  if (added_ != levelCount())
+    throw Error(ErrorKind::Internal,
+                name_ + ": the whole DAG is checked before every level is added");
+  std::optional<SymDag> reduced;
+  uint64_t voxels = 0;
+  if (compact()) {
+    std::vector<uint64_t> nodes;
+    for (int l = 0; l < levelCount(); ++l) nodes.push_back(entry(l).itemCount);
+    reduced = parseCompact(depth(), compact_, nodes, name_);
+    voxels = voxelsOf(*reduced);
+  } else {
+    voxels = countTree(plain_).voxels;
+  }
+  if (voxels != header_.voxelCount)
+    fail("header", "voxel count " + str(header_.voxelCount) + " differs from the " + str(voxels) +
+                       " voxels the levels hold");
+  return reduced;
+}
+
+}  // namespace svodag
