@@ -29,7 +29,8 @@ int64_t nanoseconds(const struct timespec& t) { return int64_t(t.tv_sec) * 10000
 // whatever happens to the path meanwhile); errors call it `name`.
 DagInfo describe(const std::string& id, const std::string& name, const struct stat& st, int fd) {
   crashPoint("catalog-describe");
-  const SvdagFile file = SvdagFile::openDescriptor(fd, name);
+  // Not expanded: a compact file's /meta is read from its validated compact levels.
+  const SvdagFile file = SvdagFile::openDescriptor(fd, name, false);
   const SvdagContents& c = file.contents();
   DagInfo info;
   info.id = id;

@@ -121,5 +121,7 @@ add_test(NAME format_check
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/format_check.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME compact_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME compact_serve
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME compact_render
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_render_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)

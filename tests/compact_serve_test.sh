@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# svodag-serve lists a compact (version-2) file and answers its /meta from
+# the validated compact levels, never expanding them to the plain DAG: the
+# server runs with the crash point of that expansion armed (it would be
+# killed there), and /meta is the JSON it always was, field by field from
+# the file's own header and table (docs/compact.md, "In place everywhere").
+#   tests/compact_serve_test.sh SVODAG SVODAG_SERVE MESH
+set -euo pipefail
+svodag=$1
+serve=$2
+mesh=$3
+name=compact_serve_test
+source "$(dirname "$0")/serve_lib.sh"
+
+mkdir "$work/root"
+"$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8 --progress none
+"$svodag" convert "$work/plain.svdag" -o "$work/root/c48.svdag" --encoding compact --symmetry 48
+"$svodag" convert "$work/plain.svdag" -o "$work/root/c8.svdag" --encoding compact --symmetry 8
+
+SVODAG_CRASH_AT=svdag-expand-compact:1 start_server --root "$work/root"
+expect 200 GET /v1/dags
+for id in c48 c8; do
+  grep -q "\"id\":\"$id\"" "$work/body" || fail "$id is not listed: $(cat "$work/body")"
+done
+for id in c48 c8; do
+  expect 200 GET "/v1/dags/$id/meta"
+  python3 - "$work/root/$id.svdag" "$work/body" "$id" <<'PY' || fail "/v1/dags/$id/meta differs from the file"
+import json, struct, sys
+path, body, id = sys.argv[1:]
+data = open(path, "rb").read()
+magic, version, depth, sections, flags = struct.unpack_from("<8sIIII", data, 0)
+origin, voxel_size = list(struct.unpack_from("<3d", data, 24)), struct.unpack_from("<d", data, 48)[0]
+voxels, _, header_checksum = struct.unpack_from("<QQQ", data, 56)
+table = [struct.unpack_from("<IIQQQQ", data, 80 + 40 * i) for i in range(sections)]
+levels = [{"level": i, "kind": "compact-leaves" if i == depth - 2 else "compact-interior",
+           "offset": offset, "bytes": length, "xxh3": f"{checksum:016x}"}
+          for i, (kind, level, offset, length, items, checksum) in enumerate(table[:-1])]
+_, _, offset, length, _, _ = table[-1]
+expected = {
+    "id": id, "bytes": len(data), "checksum": f"{header_checksum:016x}",
+    "header": {"depth": depth, "voxels": voxels, "origin": origin, "voxel_size": voxel_size,
+               "encoding": "compact"},
+    "levels": levels,
+    "metadata": json.loads(data[offset:offset + length]),
+}
+got = json.load(open(body))
+assert version == 2 and got == expected, (got, expected)
+PY
+done
+kill -0 "$pid" 2>/dev/null || fail "the server is gone"
+# The voxels the file's header counts are those of the plain file.
+plain_voxels=$("$svodag" info "$work/plain.svdag" | sed -n 's/^voxels *//p')
+grep -Eq "\"voxels\":$plain_voxels[,}]" "$work/body" || fail "the voxel count differs from the plain file's"
+stop_server
+echo "$name: ok"
