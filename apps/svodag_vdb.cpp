@@ -10,6 +10,7 @@
 #include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/compact_walk.h"
 #include "formats/file_io.h"
 #include "formats/stats.h"
 #include "formats/svdag.h"
@@ -32,9 +33,14 @@ int runStats(const std::string& path, bool json, uint64_t memoryLimit) {
 int runExportVdb(const std::string& in, const std::string& out, VdbGridType type,
                  uint64_t memoryLimit, bool force) {
   refuseToReplace(out, force);
-  const SvdagFile file = SvdagFile::open(in);
-  checkExpansionFits(in, "export", exportVdbBytes(file.contents().dag, type), memoryLimit);
-  const VoxelSet voxels = decodeDag(file.contents().dag);
+  // A compact file's voxels come from its levels in place, never from its plain DAG.
+  const SvdagFile file = SvdagFile::open(in, false);
+  const SvdagContents& c = file.contents();
+  const bool compact = !c.compactLevels.empty();
+  const TreeCounts counts =
+      compact ? countCompactTree(c.dag.depth, c.compactLevels) : countTree(c.dag);
+  checkExpansionFits(in, "export", exportVdbBytes(counts, c.dag.depth, type), memoryLimit);
+  const VoxelSet voxels = compact ? decodeCompactDag(c.dag.depth, c.compactLevels) : decodeDag(c.dag);
   file.throwIfChanged();
   exportVdb(voxels, file.contents().transform, out, "svodag", type);
   return 0;

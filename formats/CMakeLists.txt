@@ -5,6 +5,7 @@
 # sources with clang (tests/fuzz/CMakeLists.txt).
 add_library(svodag_formats
   compact.cpp
+  compact_walk.cpp
   encodings.cpp
   file_io.cpp
   file_mapping.cpp

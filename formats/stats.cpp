@@ -32,11 +32,23 @@ uint64_t saturatingSum(std::initializer_list<double> parts) {
   return sum >= 1.8e19 ? UINT64_MAX : uint64_t(sum);
 }
 
+// compactBuffer's size for levels already encoded (a version-2 file's): its
+// header of 8 bytes, 16 a level, then the levels.
+uint64_t compactBufferBytes(const std::vector<std::span<const uint8_t>>& levels) {
+  uint64_t bytes = 8 + 16 * levels.size();
+  for (const auto& level : levels) bytes += level.size();
+  return bytes;
+}
+
 }  // namespace
 
 uint64_t exportVdbBytes(const DagView& dag, VdbGridType type) {
-  const double bricks = double(countTree(dag).svoNodesPerLevel.back());
-  return saturatingSum({bricks * sizeof(Brick), double(vdbGridBytes(dag, type))});
+  return exportVdbBytes(countTree(dag), dag.depth, type);
+}
+
+uint64_t exportVdbBytes(const TreeCounts& counts, int depth, VdbGridType type) {
+  const double bricks = double(counts.svoNodesPerLevel.back());
+  return saturatingSum({bricks * sizeof(Brick), double(vdbGridBytes(counts, depth, type))});
 }
 
 uint64_t statsBytes(const DagView& dag) {
@@ -89,9 +101,14 @@ DagStats computeStats(const SvdagContents& file, const std::string& name,
   stats.sizes.push_back({encodingKey(Encoding::MaskPointerDag),
                          encodingName(Encoding::MaskPointerDag),
                          encodeMaskPointerDag(file.dag).size()});
-  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
-    stats.sizes.push_back({compactEncodingKey(group), compactEncodingName(group),
-                           compactBuffer(encodeCompact(symmetricDagOf(file.dag, group))).size()});
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
+    // A compact file's own group is its own levels; the other is reduced from the plain DAG.
+    const uint64_t bytes =
+        file.symmetryGroup == groupSize(group)
+            ? compactBufferBytes(file.compactLevels)
+            : compactBuffer(encodeCompact(symmetricDagOf(file.dag, group))).size();
+    stats.sizes.push_back({compactEncodingKey(group), compactEncodingName(group), bytes});
+  }
   const VdbSizes vdb = measureVdb(
       voxels, file.transform, scratchDir + "/svodag-stats-" + std::to_string(::getpid()) + ".vdb");
   stats.sizes.push_back({"openvdb_memory", "OpenVDB MaskGrid in memory", vdb.memUsageBytes});

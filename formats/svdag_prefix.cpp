@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "formats/compact.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 
 namespace svodag {
@@ -41,32 +42,6 @@ uint64_t voxelsOf(const SymDag& dag) {
     below = std::move(here);
   }
   return below.empty() ? 0 : below[0];
-}
-
-// The nodes of a compact interior level (section 14) in stored order:
-// node(at) for each node's byte offset, then reference(at, value) for each
-// of its references; a node cut short or empty is `fault(at, why)`.
-template <class Fault, class Node, class Reference>
-void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node,
-                      Reference&& reference) {
-  const CompactLevelView view(level);
-  const std::array<uint64_t, 4> width = {0, level[0], level[1], level[2]};
-  const uint64_t end = view.size();
-  for (uint64_t at = 0; at < end;) {
-    if (end - at < 2) fault(at, " is cut short");
-    const uint32_t header = view.header(at);
-    if (header == 0) fault(at, " is empty");
-    node(at);
-    uint64_t bit = 8 * at + 16;  // the bit after the header
-    for (int o = 0; o < 8; ++o) {
-      const int code = int(header >> (2 * o) & 3);
-      if (code == 0) continue;
-      if (8 * end - bit < width[code]) fault(at, " is cut short");
-      reference(at, view.reference(at, header, o));
-      bit += width[code];
-    }
-    at = (bit + 7) / 8;
-  }
 }
 
 }  // namespace

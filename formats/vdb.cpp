@@ -106,9 +106,13 @@ VdbGridType parseVdbGridType(const std::string& name) {
 }
 
 uint64_t vdbGridBytes(const DagView& dag, VdbGridType type) {
-  const std::vector<uint64_t> nodes = countTree(dag).svoNodesPerLevel;
-  return type == VdbGridType::Bool ? gridBytes<openvdb::BoolGrid>(nodes, dag.depth)
-                                   : gridBytes<openvdb::MaskGrid>(nodes, dag.depth);
+  return vdbGridBytes(countTree(dag), dag.depth, type);
+}
+
+uint64_t vdbGridBytes(const TreeCounts& counts, int depth, VdbGridType type) {
+  const std::vector<uint64_t>& nodes = counts.svoNodesPerLevel;
+  return type == VdbGridType::Bool ? gridBytes<openvdb::BoolGrid>(nodes, depth)
+                                   : gridBytes<openvdb::MaskGrid>(nodes, depth);
 }
 
 void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path,

@@ -39,6 +39,8 @@ void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const st
 // node sizes. Isolated bricks each pay for their nodes (a 4096^3 internal
 // node alone is 270 KB); countTree gives the counts from paths per node.
 uint64_t vdbGridBytes(const DagView& dag, VdbGridType type);
+// The same from the tree's counts (countTree, or countCompactTree of a compact file).
+uint64_t vdbGridBytes(const TreeCounts& counts, int depth, VdbGridType type);
 
 struct ImportedVolume {
   VoxelSet voxels;

@@ -9,6 +9,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_walk_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp

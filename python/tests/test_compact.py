@@ -157,3 +157,13 @@ def test_a_damaged_compact_file_is_an_error_naming_the_fault(cli, compacts, tmp_
 
 def test_a_damaged_level_byte_is_a_checksum_mismatch(cli, compacts, tmp_path):
     check_a_damaged_level(cli, compacts(meshes()[0], DEPTH)[1][48], tmp_path)
+
+
+def test_export_vdb_of_a_compact_file_walks_it_in_place(cli, compacts, tmp_path, monkeypatch):
+    from test_read import cli_voxels
+    plain, compact = compacts(meshes()[0], DEPTH)
+    expected = cli_voxels(cli, plain, tmp_path, DEPTH)
+    # Killed if the export expanded the compact levels to the plain DAG.
+    monkeypatch.setenv("SVODAG_CRASH_AT", "svdag-expand-compact:1")
+    for group in (8, 48):
+        assert np.array_equal(cli_voxels(cli, compact[group], tmp_path, DEPTH), expected)

@@ -49,6 +49,7 @@ set(fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
   ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.h
   ${PROJECT_SOURCE_DIR}/formats/compact.h
+  ${PROJECT_SOURCE_DIR}/formats/compact_walk.h
   ${PROJECT_SOURCE_DIR}/core/symmetry.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.h

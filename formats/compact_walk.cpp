@@ -1,0 +1,107 @@
+#include "formats/compact_walk.h"
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+
+#include "core/error.h"
+#include "core/symmetry.h"
+
+namespace svodag {
+
+namespace {
+
+[[noreturn]] void unvalidated(uint64_t, const char*) {
+  throw Error(ErrorKind::Internal, "compact levels walked before they were validated");
+}
+
+uint64_t leafAt(std::span<const uint8_t> leaves, uint64_t index) {
+  uint64_t mask = 0;
+  std::memcpy(&mask, leaves.data() + 8 * index, 8);
+  return mask;
+}
+
+// The stored octant each real octant comes from under each transform, and composition.
+struct Tables {
+  std::array<std::array<uint8_t, 8>, 48> octantFrom{};
+  std::array<std::array<uint8_t, 48>, 48> compose{};
+  Tables() {
+    for (int t = 0; t < 48; ++t) {
+      for (int o = 0; o < 8; ++o)
+        octantFrom[t][o] = uint8_t(transformOctant(inverseTransform(t), o));
+      for (int u = 0; u < 48; ++u) compose[t][u] = uint8_t(composeTransforms(t, u));
+    }
+  }
+};
+
+}  // namespace
+
+TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels) {
+  // A transform moves a subtree's nodes, never adds any: the plain tree's
+  // counts are the paths to each stored node, as countTree counts them.
+  const int tbits = transformBits(SymmetryGroup(levels[0][3]));
+  TreeCounts counts;
+  std::vector<uint64_t> paths{1};  // per node of the level, in stored order
+  for (int l = 0; l + 2 < depth; ++l) {
+    const bool childIsLeaf = l + 3 == depth;
+    std::vector<uint64_t> startsBelow;  // the level below's node offsets, ascending
+    if (!childIsLeaf)
+      walkCompactNodes(
+          levels[size_t(l) + 1], unvalidated, [&](uint64_t at) { startsBelow.push_back(at); },
+          [](uint64_t, uint64_t) {});
+    std::vector<uint64_t> below(childIsLeaf ? levels.back().size() / 8 : startsBelow.size(), 0);
+    int64_t node = -1;  // the index of the node walked, in stored order
+    uint64_t levelNodes = 0;
+    walkCompactNodes(
+        levels[size_t(l)], unvalidated, [&](uint64_t) { levelNodes += paths[size_t(++node)]; },
+        [&](uint64_t, uint64_t value) {
+          const uint64_t position = value >> tbits;
+          const uint64_t child =
+              childIsLeaf
+                  ? position
+                  : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), position) -
+                             startsBelow.begin());
+          below[child] += paths[size_t(node)];
+        });
+    counts.svoNodesPerLevel.push_back(levelNodes);
+    paths = std::move(below);
+  }
+  uint64_t leafNodes = 0;
+  for (size_t i = 0; i < paths.size(); ++i) {
+    leafNodes += paths[i];
+    counts.voxels += paths[i] * uint64_t(std::popcount(leafAt(levels.back(), i)));
+  }
+  counts.svoNodesPerLevel.push_back(leafNodes);
+  return counts;
+}
+
+VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels) {
+  static const Tables tables;
+  VoxelSet set;
+  set.depth = depth;
+  std::vector<CompactLevelView> views;
+  for (size_t l = 0; l + 1 < levels.size(); ++l) views.emplace_back(levels[l]);
+  const int tbits = transformBits(SymmetryGroup(views[0].group()));
+  const uint64_t transformMask = (uint64_t{1} << tbits) - 1;
+  const std::span<const uint8_t> leaves = levels.back();
+  // Real octants in order, so the bricks come out in Morton order (canonical).
+  auto visit = [&](auto& self, size_t l, uint64_t at, int t, uint64_t key) -> void {
+    const CompactLevelView& view = views[l];
+    const uint32_t header = view.header(at);
+    for (int o = 0; o < 8; ++o) {
+      const int stored = tables.octantFrom[size_t(t)][size_t(o)];
+      if ((header >> (2 * stored) & 3) == 0) continue;
+      const uint64_t value = view.reference(at, header, stored);
+      const int child = tables.compose[size_t(t)][size_t(value & transformMask)];
+      if (l + 1 == views.size())
+        set.bricks.push_back(
+            {key << 3 | uint64_t(o), transformBrick(child, leafAt(leaves, value >> tbits))});
+      else
+        self(self, l + 1, value >> tbits, child, key << 3 | uint64_t(o));
+    }
+  };
+  visit(visit, 0, 0, views[0].rootTransform(), 0);
+  return set;
+}
+
+}  // namespace svodag
