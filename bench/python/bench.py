@@ -4,9 +4,14 @@
     bench/python/run.sh [BUILD_DIR] [DEPTH]
 
 voxels(): every voxel of a .svdag as (N, 3) int32 rows, against decodeDag
-and the same rows in C++ (svodag_python_reference time-voxels).
-raycast(): the same rays on the same threads, against makeDagTracer's
-traceMany (svodag_python_reference time-trace). Prints one table row each.
+(decodeCompactDag for a compact file) and the same rows in C++
+(svodag_python_reference time-voxels).
+raycast(): the same rays on the same threads, against makeFileTracer's
+traceMany, in place for either version (svodag_python_reference
+time-trace). Prints one table row each; LABEL (optional) follows the
+method's name.
+
+    bench.py FILE REFERENCE THREADS [LABEL]
 """
 
 import os
@@ -48,12 +53,13 @@ def cpp(reference, *args):
 
 def main():
     path, reference, threads = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    label = sys.argv[4] if len(sys.argv) > 4 else ""
     dag = svodag.open(path)
     dag.load()
     count = dag.voxel_count
     py_voxels = best(lambda: timed(dag.voxels))
     cpp_voxels = min(float(cpp(reference, "time-voxels", path)["seconds"]) for _ in range(3))
-    print(f"| voxels() | {count} voxels | {count / py_voxels / 1e6:.1f} M voxels/s | {count / cpp_voxels / 1e6:.1f} M voxels/s |")
+    print(f"| voxels(){label} | {count} voxels | {count / py_voxels / 1e6:.1f} M voxels/s | {count / cpp_voxels / 1e6:.1f} M voxels/s |")
     origins, directions = rays(dag, 1_000_000)
     with tempfile.TemporaryDirectory() as folder:
         file = os.path.join(folder, "rays")
@@ -61,7 +67,7 @@ def main():
         py_rays = best(lambda: timed(lambda: dag.raycast(origins, directions, threads=threads)))
         cpp_rays = min(float(cpp(reference, "time-trace", path, file, str(threads))["seconds"]) for _ in range(3))
     n = len(origins)
-    print(f"| raycast(), {threads} threads | {n} rays | {n / py_rays / 1e6:.2f} Mrays/s | {n / cpp_rays / 1e6:.2f} Mrays/s |")
+    print(f"| raycast(){label}, {threads} threads | {n} rays | {n / py_rays / 1e6:.2f} Mrays/s | {n / cpp_rays / 1e6:.2f} Mrays/s |")
 
 
 if __name__ == "__main__":

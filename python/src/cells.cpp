@@ -52,16 +52,16 @@ class PlainTree {
 // is the whole grid and is not looked at (a third faster on every voxel).
 template <bool Clip, class Tree, class Emit>
 void walkCells(const Tree& tree, int depth, int level, const CellBox& box, Emit&& emit) {
+  // A brick's voxels, by their bits (the Ref of level depth-2 is the brick, moved into place).
+  auto brick = [&](uint64_t mask, int64_t x, int64_t y, int64_t z) {
+    for (; mask != 0; mask &= mask - 1) {
+      const int b = __builtin_ctzll(mask);
+      const int64_t cx = x + brickX(b), cy = y + brickY(b), cz = z + brickZ(b);
+      if (!Clip || inside(box, cx, cy, cz)) emit(cx, cy, cz);
+    }
+  };
   auto visit = [&](auto& self, int l, typename Tree::Ref node, int64_t x, int64_t y,
                    int64_t z) -> void {
-    if (l == depth - 2 && level == depth) {  // a brick's voxels, by their bits
-      for (uint64_t mask = node; mask != 0; mask &= mask - 1) {
-        const int b = __builtin_ctzll(mask);
-        const int64_t cx = x + brickX(b), cy = y + brickY(b), cz = z + brickZ(b);
-        if (!Clip || inside(box, cx, cy, cz)) emit(cx, cy, cz);
-      }
-      return;
-    }
     const uint32_t mask = tree.mask(l, node);
     const int64_t half = int64_t{1} << (level - l - 1);  // a child's edge in cells
     for (int o = 0; o < 8; ++o) {
@@ -71,6 +71,8 @@ void walkCells(const Tree& tree, int depth, int level, const CellBox& box, Emit&
       if (Clip && !overlaps(box, cx, cy, cz, half)) continue;
       if (l + 1 == level)
         emit(cx, cy, cz);
+      else if (level == depth && l + 1 == depth - 2)
+        brick(tree.child(l, node, mask, o), cx, cy, cz);
       else
         self(self, l + 1, tree.child(l, node, mask, o), cx, cy, cz);
     }

@@ -3,6 +3,7 @@
 //   svodag_python_reference trace FILE RAYS OUT    traceRay for each ray
 //   svodag_python_reference time-trace FILE RAYS T rays on T threads, Mrays/s
 //   svodag_python_reference time-voxels FILE       decodeDag and the (x, y, z) rows, voxels/s
+// (a compact file: traced in place, makeFileTracer; decoded by decodeCompactDag)
 // RAYS: float64 rows of world origin x y z and direction x y z. OUT: the
 // distances (float64, inf on a miss), hits (uint8), voxels (3 int32, -1 on
 // a miss) and normals (3 int8), one array after the other.
@@ -18,7 +19,9 @@
 #include "core/dag.h"
 #include "core/error.h"
 #include "core/parallel.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
+#include "render/compact_trace.h"
 #include "render/trace.h"
 
 using namespace svodag;
@@ -56,8 +59,11 @@ double secondsSince(std::chrono::steady_clock::time_point start) {
 
 int main(int argc, char** argv) try {
   const std::string command = argc > 2 ? argv[1] : "";
-  const SvdagFile file = SvdagFile::open(argc > 2 ? argv[2] : "");
+  // `trace` takes the plain DAG (traceRay); the timings take a compact
+  // file's levels in place, as the module does.
+  const SvdagFile file = SvdagFile::open(argc > 2 ? argv[2] : "", command == "trace");
   const DagView& dag = file.contents().dag;
+  const auto& compact = file.contents().compactLevels;
   if (command == "trace" && argc == 5) {
     const Rays rays = readRays(argv[3], file.contents().transform);
     const size_t n = rays.origins.size();
@@ -82,7 +88,7 @@ int main(int argc, char** argv) try {
   if (command == "time-trace" && argc == 5) {
     const Rays rays = readRays(argv[3], file.contents().transform);
     const size_t n = rays.origins.size();
-    const auto tracer = makeDagTracer(dag, DagLayout::InPlace);
+    const auto tracer = makeFileTracer(file.contents());
     const auto start = std::chrono::steady_clock::now();
     std::atomic<size_t> next{0}, hits{0};
     constexpr size_t kBatch = 64;  // as the module's raycast
@@ -102,7 +108,7 @@ int main(int argc, char** argv) try {
   }
   if (command == "time-voxels" && argc == 3) {
     const auto start = std::chrono::steady_clock::now();
-    const VoxelSet set = decodeDag(dag);
+    const VoxelSet set = compact.empty() ? decodeDag(dag) : decodeCompactDag(dag.depth, compact);
     std::vector<int32_t> xyz;
     xyz.reserve(3 * set.voxelCount());
     for (const Brick& b : set.bricks)
