@@ -43,8 +43,9 @@ struct SvdagContents {
 // The reader and the writer both hold the metadata to it.
 std::string metadataFault(std::string_view text);
 
-// Validates `bytes` as a .svdag file; `name` is used in error messages.
-// A version-2 file's compact levels are validated either way; with
+// Validates `bytes` as a .svdag file (the prefix validator of
+// formats/svdag_prefix.h over the whole file); `name` is used in error
+// messages. A version-2 file's compact levels are validated either way; with
 // `expandCompact` false they are not expanded to the plain DAG: `dag` then
 // has the depth alone, and only `compactLevels` hold the voxels (what a
 // tracer in place needs, render/compact_trace.h).
