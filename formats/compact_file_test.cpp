@@ -12,6 +12,7 @@
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
+#include "formats/svdag_prefix.h"
 #include "core/reduce.h"
 #include "tests/support/svdag_bytes.h"
 #include "tests/support/voxel_sets.h"
@@ -161,6 +162,68 @@ TEST(CompactFile, PlainLevelsInAVersion2FileAreRefused) {
   std::memcpy(bytes.data(), &header, sizeof header);
   EXPECT_EQ(parseError(bytes),
             "test.svdag: header: unknown version 3 (this reader knows versions 1 and 2)");
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+// The prefix validator checks the references into each level when that
+// level is read: a reference of level 1 to the middle of a node of level 2
+// passes while only levels 0-1 are read (a walk of them never follows it),
+// and is the fault, named as parseSvdag names it, once level 2 is read.
+TEST(CompactFile, APrefixChecksTheReferencesIntoEachLevelItReads) {
+  const Dag dag = randomDag(9, 6);
+  CompactLevels bad = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));
+  std::vector<uint8_t>& level = bad.levels[1];
+  const uint8_t* widths = level.data();
+  // A reference wide enough to hold position 1 and its transform (6 bits).
+  uint64_t node = 0, bit = 0;
+  int width = 0;
+  for (uint64_t at = 0; width == 0 && 8 + at < level.size();) {
+    const uint32_t header = uint32_t(level[8 + at]) | uint32_t(level[9 + at]) << 8;
+    uint64_t b = 8 * at + 16;
+    for (int o = 0; o < 8; ++o)
+      if (const int code = int(header >> (2 * o) & 3)) {
+        if (width == 0 && widths[code - 1] >= 7) node = at, bit = b, width = widths[code - 1];
+        b += widths[code - 1];
+      }
+    at = (b + 7) / 8;
+  }
+  ASSERT_GT(width, 0);
+  const uint64_t value = uint64_t{1} << 6;  // byte 1 of level 2: inside its first node
+  for (int i = 0; i < width; ++i) {
+    uint8_t& byte = level[8 + (bit + uint64_t(i)) / 8];
+    const uint8_t mask = uint8_t(1u << ((bit + uint64_t(i)) % 8));
+    byte = uint8_t(value >> i & 1 ? byte | mask : byte & ~mask);
+  }
+  const std::vector<uint8_t> file = sealedFile(9, bad, countTree(dag.view()).voxels, 48);
+  std::vector<uint64_t> aligned((file.size() + 7) / 8);
+  std::memcpy(aligned.data(), file.data(), file.size());
+  const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()),
+                                       file.size());
+
+  SvdagPrefix prefix(bytes.first(sizeof(svdag::FileHeader)), bytes.size(), "test.svdag");
+  prefix.readTable(bytes.subspan(svdag::kTableOffset, prefix.tableEnd() - svdag::kTableOffset));
+  std::vector<std::span<const uint8_t>> sections;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    prefix.checkEntry(i);
+    const uint64_t from = prefix.previousEnd(i);
+    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
+  }
+  prefix.addLevels(std::span(sections).first(2));
+  EXPECT_EQ(prefix.levelsAdded(), 2);
+  const std::string fault = "test.svdag: level 1: node at byte " + std::to_string(node) +
+                            ": reference 1 is not the start of a node of the level below";
+  try {
+    prefix.addLevels(std::span(sections).subspan(2, 1));
+    FAIL() << "level 2 was added";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), fault);
+  }
+  EXPECT_EQ(prefix.levelsAdded(), 2);  // nothing of level 2 kept
+  EXPECT_EQ(prefix.compactLevels().size(), 2u);
+  EXPECT_EQ(parseError(file), fault);  // the whole file: the same fault
 }
 
 }  // namespace svodag
