@@ -40,7 +40,8 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
   const TreeCounts counts =
       compact ? countCompactTree(c.dag.depth, c.compactLevels) : countTree(c.dag);
   checkExpansionFits(in, "export", exportVdbBytes(counts, c.dag.depth, type), memoryLimit);
-  const VoxelSet voxels = compact ? decodeCompactDag(c.dag.depth, c.compactLevels) : decodeDag(c.dag);
+  const VoxelSet voxels =
+      compact ? decodeCompactDag(c.dag.depth, c.compactLevels) : decodeDag(c.dag);
   file.throwIfChanged();
   exportVdb(voxels, file.contents().transform, out, "svodag", type);
   return 0;
