@@ -231,6 +231,9 @@ def _box(box: Optional[Box]):
 def open(path_or_url: Union[str, bytes, os.PathLike], timeout: float = 60.0) -> Dag:
     """Opens a .svdag file (memory-mapped) or an http(s):// URL (read by range requests).
 
+    Version 1 (plain) and version 2 (compact) files alike: a compact file is
+    read and traced in place, never expanded to its plain DAG.
+
     The header, section table and metadata are read and validated now; each
     level is read and validated the first time something needs it, so a
     coarse level of a large file costs only the bytes before it. A file that
