@@ -5,6 +5,7 @@
 # sources with clang (tests/fuzz/CMakeLists.txt).
 add_library(svodag_formats
   compact.cpp
+  compact_walk.cpp
   encodings.cpp
   file_io.cpp
   file_mapping.cpp
@@ -24,6 +25,7 @@ add_library(svodag_formats
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp
   svdag.cpp
+  svdag_prefix.cpp
 )
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats
