@@ -218,6 +218,12 @@ int main(int argc, char** argv) {
                     "human, json or none (default: human on a terminal, else none)");
     cmd->add_flag("--strict", build.strict,
                   "a bad input file fails the build (default: reported and left out)");
+    cmd->add_flag("!--no-colour", build.colour,
+                  "leave the mesh's colour out (default: a mesh with colour is built with it)");
+    cmd->add_option("--colour-error", build.colourMaxError,
+                    "bound on each colour channel's error in the file, 0..255 sRGB codes "
+                    "(default: 0, lossless)")
+        ->check(CLI::Range(0, 255));
   };
   auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
   addGridOptions(buildCmd);

@@ -10,7 +10,9 @@ add_library(svodag_pipeline
   budget.cpp
   build.cpp
   build_checks.cpp
+  cell_colours.cpp
   cluster.cpp
+  colour_merge.cpp
   merge.cpp
   metadata.cpp
   octree_colours.cpp

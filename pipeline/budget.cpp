@@ -23,6 +23,11 @@ constexpr double kTileBytesPerFaceVoxel = 16.0;
 constexpr double kFaceVoxelsPerTileFace = 3.0;
 // A full brick of a solid tile: brick map, sort scratch, octree, reduction.
 constexpr double kBytesPerSolidBrick = 64.0;
+// What colour adds per voxel of a tile's surface (docs/colour.md): about two
+// 40-byte colour sums (ColourSums compacts them when they have doubled),
+// each voxel's 16-bit colour, the 32-byte cell sums of every level (about
+// 8/7 cells per voxel) and the file's triples.
+constexpr double kColourBytesPerFaceVoxel = 128.0;
 
 }  // namespace
 
@@ -81,17 +86,19 @@ namespace {
 
 // Worst-case bytes of one tile build of depth k: a surface crosses a tile
 // in about 3 n^2 voxels; a solid tile can be full (2^(3k-6) bricks).
-double tileBytes(int k, bool solid) {
+double tileBytes(int k, bool solid, bool colour) {
+  const double perVoxel = kTileBytesPerFaceVoxel + (colour ? kColourBytesPerFaceVoxel : 0.0);
   return solid ? kBytesPerSolidBrick * std::pow(2.0, 3 * k - 6)
-               : kTileBytesPerFaceVoxel * kFaceVoxelsPerTileFace * std::pow(4.0, k);
+               : perVoxel * kFaceVoxelsPerTileFace * std::pow(4.0, k);
 }
 
 }  // namespace
 
-int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid) {
-  const double perTile = double(MemoryPlan::of(memoryBudget).tiles) / std::max(1, threads);
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid, bool colour) {
+  const double perTile =
+      double(MemoryPlan::of(memoryBudget, colour).tiles) / std::max(1, threads);
   int k = kMinDepth;
-  while (k < depth && tileBytes(k + 1, solid) <= perTile) ++k;
+  while (k < depth && tileBytes(k + 1, solid, colour) <= perTile) ++k;
   // At least 512 tiles' worth of grid when the grid allows it, so that the
   // threads have many tiles to share; at most 8^6 tiles for surfaces, 8^7
   // for solid fill (the merge's cost per tile, and the scan of bins, grow
@@ -101,9 +108,10 @@ int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid) {
   return k;
 }
 
-int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid) {
+int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid, bool colour) {
   // Fewer tiles at once when tiles had to be larger than the budget's share.
-  const double fit = double(MemoryPlan::of(memoryBudget).tiles) / tileBytes(tileDepth, solid);
+  const double fit = double(MemoryPlan::of(memoryBudget, colour).tiles) /
+                     tileBytes(tileDepth, solid, colour);
   return std::clamp(int(fit), 1, std::max(1, threads));
 }
 

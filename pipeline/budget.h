@@ -22,13 +22,19 @@ struct MemoryPlan {
   // The merge's read and map buffers, every tile's at once in its pass B: it
   // runs after the tiles, so it may take what the partition took, a quarter.
   uint64_t mergeBuffers = 0;
+  // A coloured build (docs/colour.md): its textures are held, with their
+  // pyramids, for the whole tiles stage, beside the tiles in flight, whose
+  // colour sums and cell colours take more per voxel (tileBytes): the
+  // tiles' half is split, a quarter each. 0 without colour.
+  uint64_t textures = 0;
 
-  static MemoryPlan of(uint64_t budget) {
+  static MemoryPlan of(uint64_t budget, bool colour = false) {
     return {.total = budget,
             .vertexStore = budget / 4,
             .partitionBuffer = budget / 4,
-            .tiles = budget / 2,
-            .mergeBuffers = budget / 4};
+            .tiles = colour ? budget / 4 : budget / 2,
+            .mergeBuffers = budget / 4,
+            .textures = colour ? budget / 4 : 0};
   }
   // Each tile's share when `tilesAtOnce` are built at once.
   uint64_t perTile(int tilesAtOnce) const {
@@ -55,8 +61,10 @@ uint64_t parseMemoryBudget(const std::string& text, const std::string& what);
 uint64_t parseByteSize(const std::string& text, const std::string& what);
 // The tile depth for a grid depth, a memory budget and thread count: the
 // largest whose worst-case tile fits MemoryPlan::tiles over the threads.
-int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = false);
+int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid = false,
+                    bool colour = false);
 // How many tiles to build at once within the budget (at most `threads`).
-int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false);
+int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid = false,
+                bool colour = false);
 
 }  // namespace svodag

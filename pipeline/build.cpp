@@ -39,6 +39,7 @@ struct SceneScan {
   uint64_t triangles = 0;
   uint64_t skipped = 0;
   std::vector<std::string> warnings;  // the readers', per input
+  bool coloured = false;              // a triangle has a colour (read with colour on)
 };
 
 void include(Bounds& bounds, bool& any, const Point3& v) {
@@ -67,6 +68,9 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
       while (stream->next(batch, kBatchTriangles) > 0) {
         for (const Triangle& t : batch)
           for (const Point3& v : t.v) include(file.bounds, fileAny, v);
+        if (const std::vector<SurfaceColour>* colours = stream->colours(); colours && !file.coloured)
+          file.coloured = std::any_of(colours->begin(), colours->end(),
+                                      [](const SurfaceColour& c) { return c.coloured; });
         file.triangles += batch.size();
         if (progress) progress->addTriangles(batch.size());
         crashPoint("scan-batch");
@@ -84,6 +88,7 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
       include(scan.bounds, any, file.bounds.min), include(scan.bounds, any, file.bounds.max);
     scan.triangles += file.triangles;
     scan.skipped += file.skipped;
+    scan.coloured = scan.coloured || file.coloured;
     scan.warnings.insert(scan.warnings.end(), file.warnings.begin(), file.warnings.end());
   }
   if (badInputs && badInputs->size() == inputs.size()) {
@@ -115,6 +120,13 @@ VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& 
     }
   }
   return Voxelizer::finishTogether(shares, &stats);
+}
+
+// --colour-error: each channel's bound, in 8-bit codes.
+void checkColourError(int error) {
+  if (error < 0 || error > 255)
+    throw Error(ErrorKind::Usage,
+                "--colour-error " + std::to_string(error) + ": want an integer 0..255");
 }
 
 // --work, or by default OUTPUT.work beside the output.
@@ -207,6 +219,8 @@ BuildReport build(const BuildOptions& options) {
   ReadOptions read;
   read.skipBad = options.skipBad;
   read.vertexMemoryBudget = MemoryPlan::of(budget).vertexStore;
+  read.colour = options.colour;
+  checkColourError(options.colourMaxError);
 
   // The work directory: a rerun of the same build continues; a different
   // build is refused unless --force.
@@ -273,6 +287,7 @@ BuildReport build(const BuildOptions& options) {
     scan.triangles = scanned->triangles;
     scan.skipped = scanned->skipped;
     scan.bounds = scanned->bounds;
+    scan.coloured = scanned->coloured;
     for (uint64_t index : scanned->badInputs)
       badInputs.push_back({index, "left out (see the first run's report)"});
   } else {
@@ -291,12 +306,22 @@ BuildReport build(const BuildOptions& options) {
 
   int depth = options.depth;
   const WorldTransform transform = sceneGrid(scan.bounds, options, sceneName, depth);
-  if (tileDepth == 0) tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid);
+  const bool coloured = options.colour && scan.coloured;
+  if (coloured && fill == Fill::Solid)
+    throw Error(ErrorKind::Usage, sceneName +
+                                      ": has colour, which is not computed with --fill solid; "
+                                      "give --no-colour");
+  if (tileDepth == 0)
+    tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid, coloured);
   if (const std::string problem = tileDepthProblem(tileDepth, depth); !problem.empty())
     throw Error(ErrorKind::Usage, "--tile-depth " + std::to_string(tileDepth) + ": " + problem);
   adoptManifest(work, journal, before, manifestFor(tileDepth), options.force);
   if (!lastEntry(journal, "scan")) {
-    ScanRecord record{.triangles = scan.triangles, .skipped = scan.skipped, .bounds = scan.bounds};
+    ScanRecord record{.triangles = scan.triangles,
+                      .skipped = scan.skipped,
+                      .bounds = scan.bounds,
+                      .badInputs = {},
+                      .coloured = scan.coloured};
     for (const auto& b : badInputs) record.badInputs.push_back(b.first);
     journal.append(record.fields());
   }
@@ -314,7 +339,8 @@ BuildReport build(const BuildOptions& options) {
                              .fill = fill,
                              .binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile,
                              .threads = threads,
-                             .memory = MemoryPlan::of(budget),
+                             .coloured = coloured,
+                             .memory = MemoryPlan::of(budget, coloured),
                              .read = read,
                              .work = work,
                              .journal = journal,
@@ -334,12 +360,15 @@ BuildReport build(const BuildOptions& options) {
     progress.finish(jsonText(nlohmann::json{{"work", work.root()}, {"tile_jobs", report.tiles}}));
     return report;
   }
-  const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report);
+  std::vector<TileColourFile> colourFiles;
+  const std::vector<TileDagFile> tileFiles = tileStage(context, *bins, report, &colourFiles);
   const MergedDag merged = mergeStage(context, tileFiles, report);
+  const std::vector<ColourLevelSource> colourLevels = colourMergeStage(context, colourFiles);
+  report.coloured = coloured;
   checkUnchanged(inputs, work);
   std::vector<SourceFile> goodSources;
   for (const InputFile* input : goodInputs) goodSources.push_back({input->path(), input->bytes()});
-  writeStage(context, merged, goodSources, report);
+  writeStage(context, merged, colourLevels, goodSources, report);
   cleanUpWork(work, defaultWork, options.keepWork);
   report.peakResidentBytes = currentMemoryUse().peak;
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -26,6 +26,12 @@ struct BuildOptions {
   std::string fill = "surface";
   int threads = 0;       // 0: one per core
   bool skipBad = false;  // drop bad triangles (and count them) instead of failing
+  // Colour (docs/colour.md): a mesh with colour gets its colour levels
+  // (off: --no-colour, the bytes of a build without colour); each channel
+  // within colourMaxError of them in the file (0..255, 0: lossless).
+  bool colour = true;
+  int colourMaxError = 0;
+  std::string textureReader;  // the texture module (pipeline/texture.h); empty: beside svodag
 
   // The tiled build only:
   uint64_t memoryBudget = 0;  // bytes; 0: defaultMemoryBudget()
@@ -87,6 +93,7 @@ struct BuildReport {
   int tileDepth = 0;
   int tileThreads = 0;           // tiles built at once
   uint64_t binnedTriangles = 0;  // triangles written to bins (one per bin they meet)
+  bool coloured = false;         // the output's colour levels were made (docs/colour.md)
   uint64_t peakResidentBytes = 0;
   uint64_t memoryBudget = 0;
   uint64_t mergeBufferBytes =

@@ -70,6 +70,7 @@ struct PlannedWork {
   WorldTransform transform;
   std::vector<std::string> goodInputs;
   ReadOptions read;
+  bool coloured = false;  // the plan's scan found colour, and colour is on
 };
 
 // The context of a shard or a merge over a planned work directory.
@@ -80,14 +81,17 @@ BuildContext plannedContext(PlannedWork& p, Progress& progress, int threadOption
   const uint64_t budget = memoryBudget > 0 ? memoryBudget : defaultMemoryBudget();
   checkOpenFileLimit(threads);
   p.read.skipBad = p.options.skipBad;
+  p.read.colour = p.options.colour;
   p.report.memoryBudget = budget;
+  p.report.coloured = p.coloured;
   const Fill fill = parseFill(p.options.fill);
   BuildContext c{.options = p.options,
                  .mode = parseMode(p.options.mode),
                  .fill = fill,
                  .binBy = fill == Fill::Solid ? BinBy::Column : BinBy::Tile,
                  .threads = threads,
-                 .memory = MemoryPlan::of(budget),
+                 .coloured = p.coloured,
+                 .memory = MemoryPlan::of(budget, p.coloured),
                  .read = p.read,
                  .work = *p.work,
                  .journal = p.shard ? *p.shard : *p.plan,
@@ -126,6 +130,7 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock,
       p.goodInputs.push_back(o.inputs[i]);
   p.report.triangles = scan->triangles;
   p.report.skippedTriangles = scan->skipped;
+  p.coloured = o.colour && scan->coloured;
   const std::string sceneName = o.inputs.size() == 1 ? o.inputs[0] : "the input meshes";
   p.depth = o.depth;
   // A manifest edited by hand must not reach the voxelizer (exit 70) or the
@@ -216,9 +221,11 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
       plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false, m.interrupter);
   const std::unique_ptr<TriangleBins> bins =
       partitionStage(c, {}, p.report);  // the plan's bins: inputs are not read
-  const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report);
+  std::vector<TileColourFile> colourFiles;
+  const std::vector<TileDagFile> tileFiles = tileStage(c, *bins, p.report, &colourFiles);
   const MergedDag merged = mergeStage(c, tileFiles, p.report);
-  writeStage(c, merged, sourcesAt(p.goodInputs), p.report);
+  const std::vector<ColourLevelSource> colourLevels = colourMergeStage(c, colourFiles);
+  writeStage(c, merged, colourLevels, sourcesAt(p.goodInputs), p.report);
   if (!m.keepWork) p.work->removeArtifacts();
   p.report.peakResidentBytes = currentMemoryUse().peak;
   p.report.seconds =

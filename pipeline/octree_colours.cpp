@@ -7,6 +7,8 @@
 
 namespace svodag {
 
+uint8_t linear16ToSrgb8(uint16_t value) { return linearToSrgb8(float(value / 65535.0)); }
+
 VoxelLinearColours voxelColoursOf(const VoxelSet& set, const std::vector<ColourSum>& sums) {
   VoxelLinearColours out;
   const uint64_t count = set.voxelCount();
@@ -127,8 +129,6 @@ class Builder {
     for (int c = 0; c < children; ++c)
       fillNode(level + 1, words[ref + 1 + size_t(c)], node, colour, out);
   }
-
-  static uint8_t linear16ToSrgb8(uint16_t value) { return linearToSrgb8(float(value / 65535.0)); }
 
   const DagView& dag_;
   const VoxelLinearColours& voxels_;

@@ -25,6 +25,9 @@ struct VoxelLinearColours {
 };
 VoxelLinearColours voxelColoursOf(const VoxelSet& set, const std::vector<ColourSum>& sums);
 
+// A 16-bit linear channel as the octree's colours store it: 8-bit sRGB.
+uint8_t linear16ToSrgb8(uint16_t value);
+
 // Every octree node's colour, indexed as octreeNodeIndex() numbers them.
 // `voxels` must be in the order of the DAG's voxels (decodeDag's).
 std::vector<Srgb8> octreeColours(const DagView& dag, const OctreeNodeCounts& counts,

@@ -10,6 +10,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "core/error.h"
 #include "formats/file_io.h"
@@ -19,7 +20,9 @@ namespace svodag {
 namespace {
 
 constexpr char kIndexMagic[8] = {'S', 'V', 'D', 'B', 'I', 'N', 'S', '1'};
+constexpr char kColouredIndexMagic[8] = {'S', 'V', 'D', 'B', 'I', 'N', 'C', '1'};
 constexpr size_t kRecordBytes = sizeof(Triangle);
+constexpr size_t kColouredRecordBytes = sizeof(Triangle) + sizeof(BinColour);
 // A reader holds one extent at a time: at most 18 MiB.
 constexpr size_t kMaxExtentTriangles = size_t{1} << 18;
 static_assert(sizeof(Triangle) == 72, "bins hold triangles as 9 doubles");
@@ -100,23 +103,61 @@ bool mayTouchBox(const std::array<std::array<double, 3>, 3>& v, const int64_t lo
 
 }  // namespace
 
+BinColour binColourOf(const SurfaceColour& colour, int32_t textureBase) {
+  BinColour out{};
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) out.corner[i][k] = colour.corner[size_t(i)][size_t(k)];
+    for (int k = 0; k < 2; ++k) out.uv[i][k] = colour.uv[size_t(i)][size_t(k)];
+  }
+  out.texture = colour.texture < 0 ? -1 : textureBase + colour.texture;
+  out.coloured = colour.coloured ? 1 : 0;
+  return out;
+}
+
+SurfaceColour surfaceColourOf(const BinColour& colour) {
+  SurfaceColour out;
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) out.corner[size_t(i)][size_t(k)] = colour.corner[i][k];
+    for (int k = 0; k < 2; ++k) out.uv[size_t(i)][size_t(k)] = colour.uv[i][k];
+  }
+  out.texture = colour.texture;
+  out.coloured = colour.coloured != 0;
+  return out;
+}
+
 TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform,
-                                         BinBy by, std::string binsPath, uint64_t bufferBytes)
+                                         BinBy by, std::string binsPath, uint64_t bufferBytes,
+                                         bool coloured)
     : grid_(grid),
       transform_(transform),
       by_(by),
-      bufferRecords_(std::max<size_t>(kFirstBufferRecords, bufferBytes / sizeof(Record))),
+      coloured_(coloured),
+      bufferRecords_(std::max<size_t>(
+          kFirstBufferRecords,
+          bufferBytes / (coloured ? sizeof(ColouredRecord) : sizeof(Record)))),
       bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {}
 
 TrianglePartitioner::~TrianglePartitioner() = default;
 
 void TrianglePartitioner::add(std::span<const Triangle> triangles) {
+  if (coloured_) throw Error(ErrorKind::Internal, "partition: a coloured partition needs colours");
+  for (const Triangle& t : triangles) addOne(t, nullptr);
+}
+
+void TrianglePartitioner::add(std::span<const Triangle> triangles,
+                              std::span<const BinColour> colours) {
+  if (!coloured_ || colours.size() != triangles.size())
+    throw Error(ErrorKind::Internal, "partition: a colour for each triangle expected");
+  for (size_t i = 0; i < triangles.size(); ++i) addOne(triangles[i], &colours[i]);
+}
+
+void TrianglePartitioner::addOne(const Triangle& t, const BinColour* colour) {
   const int64_t gridSize = int64_t{1} << grid_.depth;
   const int k = grid_.tileDepth;
   int64_t lo[3], hi[3];
-  for (const Triangle& t : triangles) {
+  {
     ++summary_.triangles;
-    if (!cellRangeOf(t, transform_, gridSize, lo, hi)) continue;
+    if (!cellRangeOf(t, transform_, gridSize, lo, hi)) return;
     for (int a = 0; a < 3; ++a) lo[a] >>= k, hi[a] >>= k;
     if (by_ == BinBy::Column) lo[2] = hi[2] = 0;
     const bool oneBin = lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2];
@@ -137,8 +178,14 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
           const uint64_t bin = by_ == BinBy::Column
                                    ? uint64_t(tx) * uint64_t(grid_.tilesPerAxis()) + uint64_t(ty)
                                    : grid_.tileIndex(tx, ty, tz);
-          if (buffer_.size() == buffer_.capacity() && !grow()) flush();
-          buffer_.push_back({bin, t});
+          if (colour) {
+            if (colouredBuffer_.size() == colouredBuffer_.capacity() && !grow(colouredBuffer_))
+              flush(colouredBuffer_);
+            colouredBuffer_.push_back({bin, t, *colour});
+          } else {
+            if (buffer_.size() == buffer_.capacity() && !grow(buffer_)) flush(buffer_);
+            buffer_.push_back({bin, t});
+          }
         }
   }
 }
@@ -147,25 +194,29 @@ void TrianglePartitioner::add(std::span<const Triangle> triangles) {
 // small mesh under a large --memory): it doubles while the old and the new
 // buffer together fit the share, so it ends between a third and two thirds
 // of it. False when it may not grow: then it is flushed.
-bool TrianglePartitioner::grow() {
-  const size_t next = std::max<size_t>(kFirstBufferRecords, buffer_.capacity() * 2);
-  if (buffer_.capacity() + next > bufferRecords_) return false;
-  buffer_.reserve(next);
+template <class R>
+bool TrianglePartitioner::grow(std::vector<R>& buffer) {
+  const size_t next = std::max<size_t>(kFirstBufferRecords, buffer.capacity() * 2);
+  if (buffer.capacity() + next > bufferRecords_) return false;
+  buffer.reserve(next);
   return true;
 }
 
-// One run: the buffer sorted by bin, each bin's triangles one extent.
-void TrianglePartitioner::flush() {
-  if (buffer_.empty()) return;
-  // In place: the order within a bin does not matter (voxels are a set), and
-  // a stable sort would allocate a second buffer.
-  std::sort(buffer_.begin(), buffer_.end(),
-            [](const Record& a, const Record& b) { return a.bin < b.bin; });
+// One run: the buffer sorted by bin, each bin's triangles one extent (then,
+// coloured, their colours in the same order).
+template <class R>
+void TrianglePartitioner::flush(std::vector<R>& buffer) {
+  if (buffer.empty()) return;
+  // In place: the order within a bin does not matter (voxels are a set, the
+  // colour sums are integers), and a stable sort would allocate a second buffer.
+  std::sort(buffer.begin(), buffer.end(), [](const R& a, const R& b) { return a.bin < b.bin; });
   std::vector<Triangle> out;
-  out.reserve(std::min<size_t>(buffer_.size(), 1 << 14));
-  for (size_t i = 0; i < buffer_.size();) {
+  std::vector<BinColour> colours;
+  const size_t chunk = std::min<size_t>(buffer.size(), 1 << 14);
+  out.reserve(chunk);
+  for (size_t i = 0; i < buffer.size();) {
     size_t end = i;
-    while (end < buffer_.size() && buffer_[end].bin == buffer_[i].bin &&
+    while (end < buffer.size() && buffer[end].bin == buffer[i].bin &&
            end - i < kMaxExtentTriangles)
       ++end;
     const uint64_t offset = bins_->written();
@@ -173,21 +224,31 @@ void TrianglePartitioner::flush() {
     XXH3_64bits_reset(state);
     for (size_t j = i; j < end;) {
       out.clear();
-      for (; j < end && out.size() < out.capacity(); ++j) out.push_back(buffer_[j].triangle);
+      for (; j < end && out.size() < chunk; ++j) out.push_back(buffer[j].triangle);
       XXH3_64bits_update(state, out.data(), out.size() * kRecordBytes);
       bins_->write(out.data(), out.size() * kRecordBytes);
     }
+    if constexpr (std::is_same_v<R, ColouredRecord>) {
+      colours.reserve(chunk);
+      for (size_t j = i; j < end;) {
+        colours.clear();
+        for (; j < end && colours.size() < chunk; ++j) colours.push_back(buffer[j].colour);
+        XXH3_64bits_update(state, colours.data(), colours.size() * sizeof(BinColour));
+        bins_->write(colours.data(), colours.size() * sizeof(BinColour));
+      }
+    }
     extents_.insert(extents_.end(),
-                    {buffer_[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
+                    {buffer[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
     XXH3_freeState(state);
     summary_.records += end - i;
     i = end;
   }
-  buffer_.clear();
+  buffer.clear();
 }
 
 PartitionSummary TrianglePartitioner::finish() {
-  flush();
+  flush(buffer_);
+  flush(colouredBuffer_);
   // The index goes at the end of the same file (magic, extent count, the
   // extents, XXH3-64 of the index, then the index's offset): the bins and
   // their index are committed together, so they cannot disagree.
@@ -197,7 +258,7 @@ PartitionSummary TrianglePartitioner::finish() {
   summary_.bins = uint64_t(std::unique(bins.begin(), bins.end()) - bins.begin());
   std::vector<uint8_t> index(sizeof kIndexMagic + 8 + extents_.size() * 8);
   const uint64_t count = extents_.size() / 4;
-  std::memcpy(index.data(), kIndexMagic, sizeof kIndexMagic);
+  std::memcpy(index.data(), coloured_ ? kColouredIndexMagic : kIndexMagic, sizeof kIndexMagic);
   std::memcpy(index.data() + 8, &count, 8);
   std::memcpy(index.data() + 16, extents_.data(), extents_.size() * 8);
   summary_.indexChecksum = XXH3_64bits(index.data(), index.size());
@@ -225,8 +286,10 @@ TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
   if (indexOffset > fileBytes - 32) corrupt("the bin index offset points outside the file");
   std::vector<uint8_t> index(size_t(fileBytes - 8 - indexOffset));
   readExactlyAt(fd_, binsPath, index.data(), index.size(), indexOffset);
-  if (std::memcmp(index.data(), kIndexMagic, 8) != 0)
+  coloured_ = std::memcmp(index.data(), kColouredIndexMagic, 8) == 0;
+  if (!coloured_ && std::memcmp(index.data(), kIndexMagic, 8) != 0)
     corrupt("no bin index at byte " + std::to_string(indexOffset));
+  const size_t recordBytes = coloured_ ? kColouredRecordBytes : kRecordBytes;
   uint64_t count = 0, stored = 0;
   std::memcpy(&count, index.data() + 8, 8);
   if (count > (index.size() - 24) / 32 || index.size() != 24 + count * 32)
@@ -242,7 +305,7 @@ TriangleBins::TriangleBins(const std::string& binsPath) : binsPath_(binsPath) {
   for (uint64_t i = 0; i < count; ++i) {
     uint64_t w[4];
     std::memcpy(w, index.data() + 16 + i * 32, 32);
-    if (w[2] == 0 || w[2] > indexOffset / kRecordBytes || w[1] > indexOffset - w[2] * kRecordBytes)
+    if (w[2] == 0 || w[2] > indexOffset / recordBytes || w[1] > indexOffset - w[2] * recordBytes)
       corrupt("extent " + std::to_string(i) + " lies outside the triangles");
     entries[i] = {w[0], {w[1], w[2], w[3]}};
   }
@@ -275,21 +338,40 @@ void TriangleBins::verify() const {
 
 void TriangleBins::read(uint64_t bin,
                         const std::function<void(std::span<const Triangle>)>& use) const {
+  readColoured(bin, [&](std::span<const Triangle> t, std::span<const SurfaceColour>) { use(t); });
+}
+
+void TriangleBins::readColoured(
+    uint64_t bin,
+    const std::function<void(std::span<const Triangle>, std::span<const SurfaceColour>)>& use)
+    const {
   const auto it = std::lower_bound(binIds_.begin(), binIds_.end(), bin);
   if (it == binIds_.end() || *it != bin) return;
   // A whole extent is read and checked before any of it is used: a torn or
   // corrupt bin must not reach the voxels. Extents are at most one run.
   std::vector<Triangle> batch;
+  std::vector<BinColour> binColours;
+  std::vector<SurfaceColour> colours;
   for (const Extent& e : extents_[size_t(it - binIds_.begin())]) {
     batch.resize(e.triangles);
-    auto* bytes = reinterpret_cast<char*>(batch.data());
-    const size_t total = e.triangles * kRecordBytes;
-    readExactlyAt(fd_, binsPath_, bytes, total, e.offset);
-    if (XXH3_64bits(bytes, total) != e.checksum)
+    binColours.resize(coloured_ ? e.triangles : 0);
+    const size_t triangleBytes = e.triangles * kRecordBytes;
+    const size_t colourBytes = binColours.size() * sizeof(BinColour);
+    readExactlyAt(fd_, binsPath_, batch.data(), triangleBytes, e.offset);
+    readExactlyAt(fd_, binsPath_, binColours.data(), colourBytes, e.offset + triangleBytes);
+    XXH3_state_t* state = XXH3_createState();
+    XXH3_64bits_reset(state);
+    XXH3_64bits_update(state, batch.data(), triangleBytes);
+    XXH3_64bits_update(state, binColours.data(), colourBytes);
+    const uint64_t checksum = XXH3_64bits_digest(state);
+    XXH3_freeState(state);
+    if (checksum != e.checksum)
       throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." +
-                                         std::to_string(e.offset + total) + " (bin " +
-                                         std::to_string(bin) + "): checksum mismatch");
-    use(batch);
+                                         std::to_string(e.offset + triangleBytes + colourBytes) +
+                                         " (bin " + std::to_string(bin) + "): checksum mismatch");
+    colours.clear();
+    for (const BinColour& c : binColours) colours.push_back(surfaceColourOf(c));
+    use(batch, colours);
   }
 }
 

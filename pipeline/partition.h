@@ -7,6 +7,8 @@
 // On disk: one file of raw triangles (9 doubles each, world coordinates, as
 // read), written in runs as the buffer fills, ending in an index of extents
 // (bin, offset, count, XXH3-64 of the extent) with a checksum of its own.
+// A coloured partition (docs/colour.md) follows each extent's triangles with
+// their colours (BinColour, in the same order), under the same checksum.
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -22,6 +24,19 @@ namespace svodag {
 
 enum class BinBy { Tile, Column };
 
+// A triangle's SurfaceColour as the bins hold it: no padding, so its bytes
+// (and the extent's checksum) are the same on every run; `texture` indexes
+// the partition's textures (every input's, in input order).
+struct BinColour {
+  float corner[3][3];
+  float uv[3][2];
+  int32_t texture;
+  uint32_t coloured;
+};
+static_assert(sizeof(BinColour) == 68, "bins hold colours as 17 words");
+BinColour binColourOf(const SurfaceColour& colour, int32_t textureBase);
+SurfaceColour surfaceColourOf(const BinColour& colour);
+
 struct PartitionSummary {
   uint64_t triangles = 0;  // triangles added
   uint64_t records = 0;    // triangles written (a triangle is written once per bin it meets)
@@ -34,11 +49,14 @@ class AtomicFileWriter;
 
 class TrianglePartitioner {
  public:
+  // `coloured`: each triangle comes with its colour (add's `colours`).
   TrianglePartitioner(const TileGrid& grid, const WorldTransform& transform, BinBy by,
-                      std::string binsPath, uint64_t bufferBytes);
+                      std::string binsPath, uint64_t bufferBytes, bool coloured = false);
   ~TrianglePartitioner();
 
   void add(std::span<const Triangle> triangles);
+  // A coloured partition: `colours` parallel to `triangles`.
+  void add(std::span<const Triangle> triangles, std::span<const BinColour> colours);
   // Writes the last run and the index; the file appears only now.
   PartitionSummary finish();
 
@@ -47,15 +65,25 @@ class TrianglePartitioner {
     uint64_t bin;
     Triangle triangle;
   };
-  bool grow();
-  void flush();
+  struct ColouredRecord {
+    uint64_t bin;
+    Triangle triangle;
+    BinColour colour;
+  };
+  void addOne(const Triangle& t, const BinColour* colour);
+  template <class R>
+  bool grow(std::vector<R>& buffer);
+  template <class R>
+  void flush(std::vector<R>& buffer);
 
   static constexpr size_t kFirstBufferRecords = 1024;
   TileGrid grid_;
   WorldTransform transform_;
   BinBy by_;
+  bool coloured_;
   size_t bufferRecords_;  // the share of memory the buffer may take, in records
-  std::vector<Record> buffer_;
+  std::vector<Record> buffer_;                 // plain partitions
+  std::vector<ColouredRecord> colouredBuffer_;  // coloured ones
   std::vector<uint64_t> extents_;  // bin, offset, count, checksum: four words each
   std::unique_ptr<AtomicFileWriter> bins_;
   PartitionSummary summary_;
@@ -74,6 +102,8 @@ class TriangleBins {
   std::vector<uint64_t> bins() const;
   uint64_t triangles(uint64_t bin) const;
   uint64_t indexChecksum() const { return indexChecksum_; }
+  // Whether the bins hold each triangle's colour.
+  bool coloured() const { return coloured_; }
   // Reads every extent and checks its checksum (what a resumed build does
   // before it trusts bins an earlier run wrote); throws like read().
   void verify() const;
@@ -82,6 +112,10 @@ class TriangleBins {
   // checksum before it is used, and throws Error(Format) naming the file and
   // the byte offset when one does not match.
   void read(uint64_t bin, const std::function<void(std::span<const Triangle>)>& use) const;
+  // The same with each triangle's colour (a coloured partition only).
+  void readColoured(uint64_t bin,
+                    const std::function<void(std::span<const Triangle>,
+                                             std::span<const SurfaceColour>)>& use) const;
 
  private:
   struct Extent {
@@ -90,6 +124,7 @@ class TriangleBins {
   std::string binsPath_;
   int fd_ = -1;
   uint64_t indexChecksum_ = 0;
+  bool coloured_ = false;
   std::vector<uint64_t> binIds_;              // ascending
   std::vector<std::vector<Extent>> extents_;  // per entry of binIds_
 };

@@ -31,6 +31,8 @@ std::string manifestJson(const std::vector<InputFile>& inputs,
                                    {"fill", o.fill},
                                    {"skip_bad", o.skipBad},
                                    {"strict", o.strict},
+                                   {"colour", o.colour},
+                                   {"colour_error", o.colourMaxError},
                                    {"tile_depth", tileDepth}}}},
                   2);
 }
@@ -62,6 +64,8 @@ BuildOptions optionsOfManifest(const std::string& manifest, const std::string& p
     o.skipBad = q.at("skip_bad").get<bool>();
     o.strict = q.at("strict").get<bool>();
     o.tileDepth = q.at("tile_depth").get<int>();
+    o.colour = q.value("colour", true);  // a plan made before colour reads colour
+    o.colourMaxError = q.value("colour_error", 0);
   } catch (const nlohmann::json::exception& e) {
     throw Error(ErrorKind::Format, path + ": " + e.what());
   }
@@ -112,12 +116,13 @@ const std::vector<std::string>* lastEntry(const Journal& journal, const std::str
   return nullptr;
 }
 
-// "scan TRIANGLES SKIPPED MINX MINY MINZ MAXX MAXY MAXZ [BAD-INPUT ...]"
+// "scan TRIANGLES SKIPPED MINX MINY MINZ MAXX MAXY MAXZ [BAD-INPUT ...] [coloured]"
 std::vector<std::string> ScanRecord::fields() const {
   std::vector<std::string> e = {"scan", std::to_string(triangles), std::to_string(skipped)};
   for (int a = 0; a < 3; ++a) e.push_back(exactDouble(bounds.min[a]));
   for (int a = 0; a < 3; ++a) e.push_back(exactDouble(bounds.max[a]));
   for (uint64_t b : badInputs) e.push_back(std::to_string(b));
+  if (coloured) e.push_back("coloured");
   return e;
 }
 
@@ -132,8 +137,9 @@ std::optional<ScanRecord> ScanRecord::last(const Journal& journal, const std::st
     r.bounds.min[a] = parseExactDouble((*e)[kMin + a], where);
     r.bounds.max[a] = parseExactDouble((*e)[kMax + a], where);
   }
-  for (size_t i = kBadInputs; i < e->size(); ++i)
-    r.badInputs.push_back(journalCount((*e)[i], where));
+  size_t end = e->size();
+  if (end > kBadInputs && (*e)[end - 1] == "coloured") r.coloured = true, --end;
+  for (size_t i = kBadInputs; i < end; ++i) r.badInputs.push_back(journalCount((*e)[i], where));
   return r;
 }
 
@@ -153,26 +159,42 @@ std::optional<PartitionRecord> PartitionRecord::last(const Journal& journal,
                          .indexChecksum = parseHex64((*e)[4], where)};
 }
 
-// "tile INDEX VOXELS BYTES HEADER-CHECKSUM SVO-NODES OPEN-RAYS"
+// "tile INDEX VOXELS BYTES HEADER-CHECKSUM SVO-NODES OPEN-RAYS", and for a
+// coloured build's tile " COLOUR-BYTES COLOUR-CHECKSUM RED GREEN BLUE KNOWN"
 std::vector<std::string> TileRecord::fields() const {
-  return {"tile",
-          hex64(tile),
-          std::to_string(voxels),
-          std::to_string(bytes),
-          hex64(checksum),
-          std::to_string(svoNodes),
-          std::to_string(openRays)};
+  std::vector<std::string> e = {"tile",
+                                hex64(tile),
+                                std::to_string(voxels),
+                                std::to_string(bytes),
+                                hex64(checksum),
+                                std::to_string(svoNodes),
+                                std::to_string(openRays)};
+  if (coloured) {
+    e.push_back(std::to_string(colourBytes));
+    e.push_back(hex64(colourChecksum));
+    for (uint64_t c : colourRgb) e.push_back(std::to_string(c));
+    e.push_back(std::to_string(colourKnown));
+  }
+  return e;
 }
 
 std::optional<TileRecord> TileRecord::parse(const std::vector<std::string>& e,
                                             const std::string& where) {
-  if (e.size() != 7 || e[0] != "tile") return std::nullopt;
-  return TileRecord{.tile = parseHex64(e[1], where),
-                    .voxels = journalCount(e[2], where),
-                    .bytes = journalCount(e[3], where),
-                    .checksum = parseHex64(e[4], where),
-                    .svoNodes = journalCount(e[5], where),
-                    .openRays = journalCount(e[6], where)};
+  if ((e.size() != 7 && e.size() != 13) || e[0] != "tile") return std::nullopt;
+  TileRecord r{.tile = parseHex64(e[1], where),
+               .voxels = journalCount(e[2], where),
+               .bytes = journalCount(e[3], where),
+               .checksum = parseHex64(e[4], where),
+               .svoNodes = journalCount(e[5], where),
+               .openRays = journalCount(e[6], where)};
+  if (e.size() == 13) {
+    r.coloured = true;
+    r.colourBytes = journalCount(e[7], where);
+    r.colourChecksum = parseHex64(e[8], where);
+    for (int k = 0; k < 3; ++k) r.colourRgb[k] = journalCount(e[9 + size_t(k)], where);
+    r.colourKnown = journalCount(e[12], where);
+  }
+  return r;
 }
 
 // "done HEADER-CHECKSUM BYTES"

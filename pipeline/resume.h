@@ -55,6 +55,7 @@ struct ScanRecord {
   uint64_t triangles = 0, skipped = 0;
   Bounds bounds;
   std::vector<uint64_t> badInputs;  // indices into the build's inputs
+  bool coloured = false;            // a triangle has a colour (and the build reads colour)
   std::vector<std::string> fields() const;
   // The last one; nothing when there is none (or one cut short).
   static std::optional<ScanRecord> last(const Journal& journal, const std::string& where);
@@ -72,6 +73,10 @@ struct TileRecord {
   uint64_t tile = 0;
   uint64_t voxels = 0, bytes = 0, checksum = 0, svoNodes = 0,
            openRays = 0;  // checksum: the file's header checksum
+  // A coloured build's tile: its colour file (size, XXH3-64) and its root's
+  // sums of known voxels' 16-bit linear colours (pipeline/cell_colours.h).
+  bool coloured = false;
+  uint64_t colourBytes = 0, colourChecksum = 0, colourRgb[3] = {0, 0, 0}, colourKnown = 0;
   std::vector<std::string> fields() const;
   // Nothing when the entry is not a tile's.
   static std::optional<TileRecord> parse(const std::vector<std::string>& entry,

@@ -1,7 +1,11 @@
 #include "pipeline/stages.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -16,10 +20,14 @@
 #include "pipeline/build.h"
 #include "pipeline/build_checks.h"
 #include "pipeline/metadata.h"
+#include "pipeline/json_text.h"
 #include "pipeline/progress.h"
 #include "pipeline/resume.h"
+#include "pipeline/texture.h"
 #include "pipeline/tile.h"
 #include "pipeline/workdir.h"
+
+#include <nlohmann/json.hpp>
 
 namespace svodag {
 
@@ -66,6 +74,95 @@ void refuseTrianglesOverTheVoxelLimit(const std::vector<Triangle>& batch,
   }
 }
 
+// The textures a coloured partition's colours index, every input's in
+// input order, kept beside the bins so that a tile (on any machine, in any
+// later run) reads the same ones: the files by path, and the texels a
+// reader decoded itself (glTF's images) in files of their own.
+void writeTextureList(const WorkDir& work, const std::vector<TextureRef>& refs) {
+  nlohmann::json list = nlohmann::json::array();
+  for (size_t i = 0; i < refs.size(); ++i) {
+    const TextureRef& r = refs[i];
+    nlohmann::json entry = {{"path", r.path},
+                            {"place", r.place},
+                            {"wrap_u", int(r.wrapU)},
+                            {"wrap_v", int(r.wrapV)}};
+    if (r.decoded) {
+      AtomicFileWriter texels(work.decodedTexture(i), false);
+      texels.write(r.decoded->data(), r.decoded->size() * sizeof(float));
+      texels.commit();
+      entry["width"] = r.width, entry["height"] = r.height;
+    }
+    list.push_back(entry);
+  }
+  writeText(work.textures(), jsonText(list, 2));
+}
+
+std::vector<TextureRef> readTextureList(const WorkLayout& work) {
+  const std::string text = readText(work.textures());
+  const auto list = nlohmann::json::parse(text, nullptr, false);
+  auto damaged = [&](const std::string& why) {
+    return Error(ErrorKind::Format, work.textures() + ": " + why +
+                                        " (the partition's list of textures; remove the work "
+                                        "directory or give --force)");
+  };
+  if (!list.is_array()) throw damaged(text.empty() ? "missing" : "not a list of textures");
+  std::vector<TextureRef> refs;
+  try {
+    for (const auto& entry : list) {
+      TextureRef r;
+      r.path = entry.at("path").get<std::string>();
+      r.place = entry.at("place").get<std::string>();
+      const int wrapU = entry.at("wrap_u").get<int>(), wrapV = entry.at("wrap_v").get<int>();
+      if (wrapU < 0 || wrapU > 2 || wrapV < 0 || wrapV > 2) throw damaged("a wrap mode out of range");
+      r.wrapU = WrapMode(wrapU), r.wrapV = WrapMode(wrapV);
+      if (entry.contains("width")) {
+        r.width = entry.at("width").get<int>(), r.height = entry.at("height").get<int>();
+        if (r.width <= 0 || r.height <= 0 || r.width > 65536 || r.height > 65536)
+          throw damaged("a decoded texture of " + std::to_string(r.width) + " x " +
+                        std::to_string(r.height) + " texels");
+        const std::string path = work.decodedTexture(refs.size());
+        auto texels = std::make_shared<std::vector<float>>(size_t(r.width) * size_t(r.height) * 3);
+        std::error_code error;
+        if (fs::file_size(path, error) != texels->size() * sizeof(float) || error)
+          throw damaged(path + " is missing or not " + std::to_string(r.width) + " x " +
+                        std::to_string(r.height) + " texels");
+        const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+        if (fd < 0) throwIoError(path, "cannot open", errno);
+        try {
+          readExactlyAt(fd, path, texels->data(), texels->size() * sizeof(float), 0);
+        } catch (...) {
+          ::close(fd);
+          throw;
+        }
+        ::close(fd);
+        r.decoded = std::move(texels);
+      }
+      refs.push_back(std::move(r));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw damaged(e.what());
+  }
+  return refs;
+}
+
+// The textures for the tiles, within their share of --memory.
+std::vector<Texture> loadTextures(const BuildContext& c) {
+  std::vector<Texture> textures = readTextures(
+      readTextureList(c.work),
+      c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader);
+  uint64_t bytes = 0;
+  for (const Texture& t : textures) bytes += t.bytes();
+  if (bytes > c.memory.textures) {
+    auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
+    throw Error(ErrorKind::Usage, c.sceneName + ": its " + std::to_string(textures.size()) +
+                                      " texture" + (textures.size() == 1 ? "" : "s") + " take " +
+                                      mib(bytes) + " with their pyramids, more than their " +
+                                      mib(c.memory.textures) + " of the " + mib(c.memory.total) +
+                                      " --memory: give more --memory, or --no-colour");
+  }
+  return textures;
+}
+
 }  // namespace
 
 // Stage 2: the triangles into bins, unless the bins are there and match
@@ -79,7 +176,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
     if (std::filesystem::file_size(c.work.bins(), error) == e->binBytes && !error) {
       try {
         auto bins = std::make_unique<TriangleBins>(c.work.bins());
-        if (bins->indexChecksum() == e->indexChecksum) {
+        if (bins->indexChecksum() == e->indexChecksum && bins->coloured() == c.coloured) {
           bins->verify();
           report.binnedTriangles = e->records;
           return bins;
@@ -93,27 +190,44 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
     throw Error(ErrorKind::Input,
                 c.work.bins() + ": the plan's bins are missing or damaged (run svodag plan again)");
   const uint64_t binBytes =
-      uint64_t(double(report.triangles) * sizeof(Triangle) * 1.5) + (1u << 20);
+      uint64_t(double(report.triangles) * double(sizeof(Triangle) + (c.coloured ? sizeof(BinColour) : 0)) * 1.5) + (1u << 20);
   checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
   checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
   c.interrupter.check("before the partition");
   c.progress.beginStage("partition", report.triangles, "triangles");
   TrianglePartitioner partitioner(c.grid, c.transform, c.binBy, c.work.bins(),
-                                  c.memory.partitionBuffer);
+                                  c.memory.partitionBuffer, c.coloured);
   std::vector<Triangle> batch;
+  std::vector<BinColour> colours;
+  std::vector<TextureRef> textures;  // every input's, in input order
   for (const InputFile* input : goodInputs) {
     auto stream = openTriangleStream(*input, c.read);
+    const int32_t textureBase = int32_t(textures.size());
     while (stream->next(batch, kBatchTriangles) > 0) {
       if (c.options.maxVoxels > 0 && c.fill == Fill::Surface &&
           (c.mode == VoxelMode::Conservative || c.mode == VoxelMode::Exact))
         refuseTrianglesOverTheVoxelLimit(batch, c.transform, c.options.maxVoxels, input->path());
-      partitioner.add(batch);
+      if (c.coloured) {
+        // An input without colour among coloured ones: its triangles are uncoloured.
+        const std::vector<SurfaceColour>* given = stream->colours();
+        colours.assign(batch.size(), BinColour{{}, {}, -1, 0});
+        if (given)
+          for (size_t i = 0; i < batch.size(); ++i)
+            colours[i] = binColourOf((*given)[i], textureBase);
+        partitioner.add(batch, colours);
+      } else {
+        partitioner.add(batch);
+      }
       c.progress.advance(batch.size());
       c.progress.addTriangles(batch.size());
       crashPoint("partition-batch");
       c.interrupter.check("while partitioning " + input->path());
     }
+    if (c.coloured)
+      for (TextureRef& ref : stream->textures()) textures.push_back(std::move(ref));
   }
+  // The list first: the journal's partition names bins whose textures are there.
+  if (c.coloured) writeTextureList(c.work, textures);
   const PartitionSummary summary = partitioner.finish();
   crashPoint("partition-done");
   c.journal.append(PartitionRecord{.records = summary.records,
@@ -130,7 +244,10 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
 // tile of its column). Tiles the journal has, whose files check out, stay.
 // Returns the tiles that hold voxels, in order.
 std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bins,
-                                   BuildReport& report) {
+                                   BuildReport& report,
+                                   std::vector<TileColourFile>* colourFiles) {
+  if (c.coloured != bins.coloured())
+    throw Error(ErrorKind::Internal, c.work.bins() + ": bins with colour for a build without");
   std::vector<uint64_t> tiles;
   if (c.binBy == BinBy::Tile) {
     tiles = bins.bins();
@@ -164,6 +281,12 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
         // Every byte checked, and the file the journal names.
         good = good &&
                SvdagFile::open(c.work.tile(tile)).contents().headerChecksum == it->second.checksum;
+        // A coloured build's tile: its colours too.
+        const std::string colours = c.work.tileColours(tile);
+        good = good && it->second.coloured == c.coloured &&
+               (!c.coloured || (std::filesystem::file_size(colours, error) ==
+                                    it->second.colourBytes &&
+                                !error && fileChecksum(colours) == it->second.colourChecksum));
       } catch (const Error&) {
         good = false;
       }
@@ -176,7 +299,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     // The report counts the tiles that hold voxels, and these among them.
     if (it->second.voxels > 0) ++report.tilesReused;
     keptVoxels += it->second.voxels;
-    keptBytes += it->second.bytes;
+    keptBytes += it->second.bytes + it->second.colourBytes;
   }
   if (!c.buildTiles && !todo.empty()) {
     // A merge builds no tile: say which are missing, and whose they are.
@@ -232,12 +355,17 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   std::mutex finishedLock;
   VoxelizeStats totals;
   report.tileThreads =
-      std::min(tileThreads(c.grid.tileDepth, c.memory.total, c.threads, c.fill == Fill::Solid),
+      std::min(tileThreads(c.grid.tileDepth, c.memory.total, c.threads, c.fill == Fill::Solid,
+                           c.coloured),
                int(std::max<size_t>(1, todo.size())));
   // Each tile in flight gets its share of the half of the budget the tiles
   // have: a tile whose voxels need more (a few triangles across a deep grid)
   // is refused with the figures instead of taking the machine's memory.
   const uint64_t tileShare = c.memory.perTile(report.tileThreads);
+  // The textures, read once for every tile (only when a tile is built: a
+  // merge never loads the texture reader).
+  const std::vector<Texture> textures =
+      c.coloured && !todo.empty() ? loadTextures(c) : std::vector<Texture>{};
   auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
   onThreads(report.tileThreads, [&](int) {
     try {
@@ -249,9 +377,10 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           checkFreeSpace(c.work.root(), largestTileBytes, "building tile " + std::to_string(tile));
         }
         TileOutcome outcome;
+        const TileColourJob colourJob{&textures, c.work.tileColours(tile)};
         try {
           outcome = buildTile(c.grid, tile, bins, binOf(tile), c.transform, c.mode, c.fill,
-                              c.work.tile(tile), tileShare);
+                              c.work.tile(tile), tileShare, c.coloured ? &colourJob : nullptr);
         } catch (const MemoryShareExceeded& e) {
           const uint64_t edge = uint64_t{1} << c.grid.tileDepth;
           throw Error(ErrorKind::Usage,
@@ -265,12 +394,20 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
         crashPoint("tile-built");
         // Solid fill: each tile of a column sees the column's open rays; count them once.
         const bool countRays = c.binBy == BinBy::Tile || c.grid.tileCoord(tile).z == 0;
-        const TileRecord record{.tile = tile,
-                                .voxels = outcome.voxels,
-                                .bytes = outcome.fileBytes,
-                                .checksum = outcome.headerChecksum,
-                                .svoNodes = outcome.svoNodes,
-                                .openRays = countRays ? outcome.voxelize.openRays : 0};
+        TileRecord record{.tile = tile,
+                          .voxels = outcome.voxels,
+                          .bytes = outcome.fileBytes,
+                          .checksum = outcome.headerChecksum,
+                          .svoNodes = outcome.svoNodes,
+                          .openRays = countRays ? outcome.voxelize.openRays : 0};
+        if (c.coloured) {
+          const TileColours& colour = outcome.colours;
+          record.coloured = true;
+          record.colourBytes = colour.bytes;
+          record.colourChecksum = colour.checksum;
+          for (int k = 0; k < 3; ++k) record.colourRgb[k] = colour.root.rgb[k];
+          record.colourKnown = colour.root.known;
+        }
         c.journal.append(record.fields());
         crashPoint("tile-journaled");
         {
@@ -279,7 +416,7 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           totals.candidatePairs += outcome.voxelize.candidatePairs;
           totals.exactTests += outcome.voxelize.exactTests;
           keptVoxels += outcome.voxels;
-          keptBytes += outcome.fileBytes;
+          keptBytes += outcome.fileBytes + outcome.colours.bytes;
           largestTileBytes = std::max(largestTileBytes, outcome.fileBytes);
           checkLimits("at tile " + std::to_string(tile));
         }
@@ -309,7 +446,14 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     report.voxels += r.voxels;
     report.svoNodes += r.svoNodes;
     openRays += r.openRays;
-    if (r.voxels > 0) tileFiles.push_back({tile, c.work.tile(tile)});
+    if (r.voxels == 0) continue;
+    tileFiles.push_back({tile, c.work.tile(tile)});
+    if (c.coloured && colourFiles) {
+      TileColourFile colour{.tile = tile, .path = c.work.tileColours(tile), .root = {}};
+      for (int k = 0; k < 3; ++k) colour.root.rgb[k] = r.colourRgb[k];
+      colour.root.known = r.colourKnown;
+      colourFiles->push_back(colour);
+    }
   }
   report.tiles = tileFiles.size();
   // The octree's nodes above the tiles: the tiles' distinct ancestors.
@@ -364,11 +508,27 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
   return merged;
 }
 
+// Stage 4, colour: the levels' colour files beside the merged levels.
+std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
+                                                const std::vector<TileColourFile>& colourFiles) {
+  if (!c.coloured) return {};
+  std::vector<std::string> paths;
+  for (const auto& t : colourFiles) paths.push_back(t.path);
+  checkFreeSpace(c.work.root(), filesBytes(paths) + (1u << 20), "before merging the colours");
+  c.interrupter.check("before merging the colours");
+  return mergeTileColours(c.grid, colourFiles, [&](int g) {
+    crashPoint("colour-level");
+    c.interrupter.check("while merging the colours");
+    return c.work.colourLevel(g);
+  });
+}
+
 // Stage 5: the file, atomically: it exists whole or not at all.
 // The journal says "done" with the file's header checksum and size before
 // the file is renamed into place: a run killed after the rename finds its
 // output finished (finishWrittenBuild), one killed before it writes it again.
 void writeStage(const BuildContext& c, const MergedDag& merged,
+                const std::vector<ColourLevelSource>& colourLevels,
                 const std::vector<SourceFile>& sources, BuildReport& report) {
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
   checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20),
@@ -396,7 +556,12 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                                                  c.work.root() + " keeps the finished work)");
              c.journal.append(
                  DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
-           }});
+           },
+       .symmetryGroup = 0,
+       // The colour levels go to the writer here (docs/colour.md): files of raw
+       // triples, one per level, root first; none without colour.
+       .colourLevels = colourLevels,
+       .colourMaxError = c.options.colourMaxError});
   crashPoint("output-renamed");
   report.fileBytes = std::filesystem::file_size(c.options.output);
   c.progress.advance();

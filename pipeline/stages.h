@@ -11,6 +11,7 @@
 #include "core/interrupter.h"
 #include "core/world.h"
 #include "pipeline/budget.h"
+#include "pipeline/colour_merge.h"
 #include "formats/mesh/triangle_stream.h"  // ReadOptions
 #include "pipeline/merge.h"
 #include "pipeline/partition.h"
@@ -36,6 +37,9 @@ struct BuildContext {
   Fill fill;
   BinBy binBy;
   int threads;
+  // The build makes colour levels (docs/colour.md): colour is on and a
+  // triangle of the inputs has a colour (the scan found it).
+  bool coloured;
   MemoryPlan memory;
   const ReadOptions& read;
   const WorkDir& work;
@@ -66,14 +70,21 @@ WorldTransform sceneGrid(const Bounds& bounds, const BuildOptions& options,
 std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
                                              const std::vector<const InputFile*>& goodInputs,
                                              BuildReport& report);
-// Stage 3: the tiles; returns those that hold voxels, in order (none for a shard).
+// Stage 3: the tiles; returns those that hold voxels, in order (none for a
+// shard), and, coloured, their colour files into `colourFiles`.
 std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bins,
-                                   BuildReport& report);
+                                   BuildReport& report,
+                                   std::vector<TileColourFile>* colourFiles = nullptr);
 // Stage 4: the tiles merged level by level, then the levels above them.
 MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tileFiles,
                      BuildReport& report);
+// Stage 4, colour (after mergeStage): every level's colours from the tiles'
+// (colour_merge.h); none when the build makes no colour.
+std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
+                                                const std::vector<TileColourFile>& colourFiles);
 // Stage 5: the file, atomically, and the journal's "done" before its rename.
 void writeStage(const BuildContext& c, const MergedDag& merged,
+                const std::vector<ColourLevelSource>& colourLevels,
                 const std::vector<SourceFile>& sources, BuildReport& report);
 
 // svodag plan: the tile jobs in the work directory's plan.json, for a

@@ -12,16 +12,29 @@ namespace svodag {
 
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
                       const WorldTransform& transform, VoxelMode mode, Fill fill,
-                      const std::string& path, uint64_t memoryShare) {
+                      const std::string& path, uint64_t memoryShare,
+                      const TileColourJob* colour) {
   Voxelizer voxelizer(transform, grid.depth, mode, fill);
   if (memoryShare > 0) voxelizer.setMemoryLimit(memoryShare);
   const auto first = grid.firstCell(tile);
   voxelizer.setWindow(first, grid.lastCell(tile));
-  bins.read(bin, [&](std::span<const Triangle> triangles) { voxelizer.add(triangles); });
+  if (colour) {
+    voxelizer.enableColour(*colour->textures);
+    bins.readColoured(bin, [&](std::span<const Triangle> triangles,
+                               std::span<const SurfaceColour> colours) {
+      voxelizer.add(triangles, colours);
+    });
+  } else {
+    bins.read(bin, [&](std::span<const Triangle> triangles) { voxelizer.add(triangles); });
+  }
   VoxelSet voxels = voxelizer.finish();
   TileOutcome outcome;
   outcome.voxelize = voxelizer.stats();
   if (voxels.bricks.empty()) return outcome;
+  // The colours while the voxels still have their keys in the whole grid, as the sums do.
+  if (colour)
+    outcome.colours =
+        writeTileColours(voxels, voxelizer.takeColourSums(), grid.tileDepth, colour->path);
 
   // Global brick keys are the tile's index followed by the key inside it.
   const int localBits = 3 * (grid.tileDepth - kBrickLog2);

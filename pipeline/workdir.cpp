@@ -82,9 +82,25 @@ std::string WorkLayout::tile(uint64_t index) const {
 }
 
 std::string WorkLayout::level(int globalLevel) const {
-  char name[32];
-  std::snprintf(name, sizeof name, "/level-%02d.bin", globalLevel);
+  return levelFile(globalLevel, "bin");
+}
+
+std::string WorkLayout::levelFile(int globalLevel, const char* extension) const {
+  char name[40];
+  std::snprintf(name, sizeof name, "/level-%02d.%s", globalLevel, extension);
   return levelsFolder() + name;
+}
+
+std::string WorkLayout::decodedTexture(size_t index) const {
+  return binsFolder() + "/texture-" + std::to_string(index) + ".rgb32f";
+}
+
+std::string WorkLayout::tileColours(uint64_t index) const {
+  return tilesFolder() + "/" + hex64(index) + ".colour";
+}
+
+std::string WorkLayout::colourLevel(int globalLevel) const {
+  return levelFile(globalLevel, "colour");
 }
 
 std::string WorkDir::foreignEntry() const {
@@ -97,9 +113,12 @@ std::string WorkDir::foreignEntry() const {
     if (folder.empty())
       return !name.starts_with("journal") || name == "journal" ||
              name.starts_with("journal.shard-");
-    if (folder == "bins") return name.starts_with("triangles.bin");
+    if (folder == "bins")
+      return name.starts_with("triangles.bin") || name == "textures.json" ||
+             (name.starts_with("texture-") && name.ends_with(".rgb32f"));
     if (folder == "tiles")
-      return name.size() == 16 + 6 && name.ends_with(".svdag") &&
+      return ((name.size() == 16 + 6 && name.ends_with(".svdag")) ||
+              (name.size() == 16 + 7 && name.ends_with(".colour"))) &&
              name.find_first_not_of("0123456789abcdef") == 16;
     return name.starts_with("level-") || name.ends_with(".scratch");  // levels
   };

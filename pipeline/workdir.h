@@ -53,11 +53,19 @@ class WorkLayout {
   std::string bins() const { return binsFolder() + "/triangles.bin"; }
   std::string tile(uint64_t index) const;
   std::string level(int globalLevel) const;
+  // A coloured build (docs/colour.md): the textures its bins' colours index
+  // (their list, and the texels a reader decoded itself), each tile's cell
+  // colours, and each merged level's colours (0 = root .. depth = voxels).
+  std::string textures() const { return binsFolder() + "/textures.json"; }
+  std::string decodedTexture(size_t index) const;
+  std::string tileColours(uint64_t index) const;
+  std::string colourLevel(int globalLevel) const;
   std::string scratch(const std::string& name) const {
     return levelsFolder() + "/" + name + ".scratch";
   }
 
  private:
+  std::string levelFile(int globalLevel, const char* extension) const;
   std::string root_;
 };
 

@@ -25,6 +25,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp

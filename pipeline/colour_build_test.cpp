@@ -1,0 +1,302 @@
+// Colour through the tiled build (docs/colour.md): each level's colour file
+// equals octreeColours of the whole mesh in memory, split into levels in
+// Morton order, byte for byte, for every tiling, thread count, --memory
+// and triangle order; --no-colour builds the bytes of a build without it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <random>
+
+#include "core/error.h"
+#include "core/octree_index.h"
+#include "core/reduce.h"
+#include "core/svo.h"
+#include "formats/mesh/triangle_stream.h"
+#include "pipeline/build.h"
+#include "pipeline/octree_colours.h"
+#include "pipeline/texture.h"
+#include "pipeline/voxelize.h"
+#include "pipeline/workdir.h"
+#include "tests/support/scratch_dir.h"
+
+namespace svodag {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Levels = std::vector<std::vector<uint8_t>>;
+
+const std::string kData = "/work/shared/data/colour/lee-perry-smith/";
+
+std::vector<uint8_t> bytesOf(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+void writeBytes(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary) << bytes;
+}
+
+// The pre-order colours of octreeColours, each appended to its level: the
+// pre-order walk meets each level's nodes in Morton order.
+void splitByLevel(const DagView& dag, int level, uint64_t ref, const std::vector<Srgb8>& pre,
+                  uint64_t& node, Levels& out) {
+  auto put = [&](int l) {
+    const Srgb8& c = pre.at(node++);
+    out[size_t(l)].insert(out[size_t(l)].end(), c.begin(), c.end());
+  };
+  put(level);
+  if (level == dag.levelCount() - 1) {
+    const uint64_t mask = dag.leaves[ref];
+    for (int octant = 0; octant < 8; ++octant) {
+      const uint64_t byte = mask >> (8 * octant) & 0xff;
+      if (!byte) continue;
+      put(level + 1);
+      for (int v = std::popcount(byte); v > 0; --v) put(level + 2);
+    }
+    return;
+  }
+  const auto words = dag.interior[size_t(level)];
+  const int children = std::popcount(childMaskOf(words[ref]));
+  for (int c = 0; c < children; ++c)
+    splitByLevel(dag, level + 1, words[ref + 1 + size_t(c)], pre, node, out);
+}
+
+// The whole mesh voxelized and coloured in memory, as the build grids it.
+Levels inCoreLevels(const std::string& mesh, int depth) {
+  ReadOptions read;
+  read.colour = true;
+  auto stream = openTriangleStream(mesh, read);
+  std::vector<Triangle> triangles, batch;
+  std::vector<SurfaceColour> colours;
+  while (stream->next(batch, 4096) > 0) {
+    triangles.insert(triangles.end(), batch.begin(), batch.end());
+    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  }
+  const std::vector<Texture> textures = readTextures(stream->textures(), SVODAG_TEXTURE_READER);
+  Bounds bounds{triangles[0].v[0], triangles[0].v[0]};
+  for (const Triangle& t : triangles)
+    for (const Point3& v : t.v)
+      for (int a = 0; a < 3; ++a)
+        bounds.min[a] = std::min(bounds.min[a], v[a]),
+        bounds.max[a] = std::max(bounds.max[a], v[a]);
+  Voxelizer voxelizer(fitGrid(bounds, depth, mesh), depth, VoxelMode::Conservative);
+  voxelizer.enableColour(textures);
+  voxelizer.add(triangles, colours);
+  const VoxelSet voxels = voxelizer.finish();
+  const VoxelLinearColours voxelColours = voxelColoursOf(voxels, voxelizer.takeColourSums());
+  const Dag dag = reduceToDag(buildSvo(voxels));
+  const OctreeNodeCounts counts = countOctreeNodes(dag.view());
+  const std::vector<Srgb8> pre = octreeColours(dag.view(), counts, voxelColours);
+  Levels levels(size_t(depth) + 1);
+  uint64_t node = 0;
+  splitByLevel(dag.view(), 0, 0, pre, node, levels);
+  EXPECT_EQ(node, pre.size());
+  return levels;
+}
+
+// A tiled build that keeps its work directory; its colour level files.
+// Until the writer writes colour it refuses them, after the merge.
+Levels tiledLevels(BuildOptions o) {
+  o.keepWork = true;
+  o.textureReader = SVODAG_TEXTURE_READER;
+  try {
+    build(o);
+  } catch (const Error& e) {
+    if (std::string(e.what()).find("colour attributes are not written yet") == std::string::npos)
+      throw;
+  }
+  const WorkLayout work(o.workDir);
+  Levels levels;
+  for (int g = 0; g <= o.depth; ++g) levels.push_back(bytesOf(work.colourLevel(g)));
+  return levels;
+}
+
+BuildOptions optionsFor(const std::string& input, const testing::ScratchDir& dir,
+                        const std::string& name, int depth) {
+  BuildOptions o;
+  o.inputs = {input};
+  o.output = dir.file(name + ".svdag");
+  o.workDir = dir.file(name + ".work");
+  o.depth = depth;
+  o.threads = 2;
+  o.force = true;
+  return o;
+}
+
+// The PLY with its faces in another order (binary: 13 bytes a triangle).
+std::string shuffledPly(const testing::ScratchDir& dir) {
+  const std::vector<uint8_t> bytes = bytesOf(kData + "LeePerrySmith.ply");
+  const std::string text(bytes.begin(), bytes.end());
+  const size_t body = text.find("end_header\n") + 11;
+  const size_t faces = 17684, vertices = 9279, faceBytes = 13;
+  const size_t faceStart = body + vertices * 15;
+  EXPECT_EQ(faceStart + faces * faceBytes, text.size());
+  std::vector<std::string> records;
+  for (size_t f = 0; f < faces; ++f) records.push_back(text.substr(faceStart + f * faceBytes, 13));
+  std::shuffle(records.begin(), records.end(), std::mt19937(19));
+  std::string out = text.substr(0, faceStart);
+  for (const std::string& r : records) out += r;
+  const std::string path = dir.file("shuffled.ply");
+  writeBytes(path, out);
+  return path;
+}
+
+// The OBJ with its faces in another order, beside its MTL and texture.
+std::string shuffledObj(const testing::ScratchDir& dir) {
+  std::ifstream in(kData + "LeePerrySmith.obj");
+  std::string head, line;
+  std::vector<std::string> faces;
+  while (std::getline(in, line))
+    (line.rfind("f ", 0) == 0 ? faces.push_back(line + "\n") : void(head += line + "\n"));
+  std::shuffle(faces.begin(), faces.end(), std::mt19937(19));
+  for (const std::string& f : faces) head += f;
+  writeBytes(dir.file("shuffled.obj"), head);
+  fs::copy_file(kData + "LeePerrySmith.mtl", dir.file("LeePerrySmith.mtl"));
+  fs::copy_file(kData + "Map-COL.jpg", dir.file("Map-COL.jpg"));
+  return dir.file("shuffled.obj");
+}
+
+void expectLevels(const Levels& want, const Levels& got, const std::string& what) {
+  ASSERT_EQ(want.size(), got.size()) << what;
+  for (size_t g = 0; g < want.size(); ++g) {
+    ASSERT_EQ(want[g].size(), got[g].size()) << what << ": level " << g;
+    EXPECT_TRUE(want[g] == got[g]) << what << ": level " << g << " differs";
+  }
+}
+
+void expectTilingsGiveTheOctreeColours(const std::string& mesh, const std::string& shuffled,
+                                       const testing::ScratchDir& dir, const char* smallMemory) {
+  const int depth = 7;
+  const Levels want = inCoreLevels(mesh, depth);
+  ASSERT_EQ(want.back().size() % 3, 0u);
+  EXPECT_GT(want.back().size() / 3, 10000u);  // the voxels
+  struct Case {
+    std::string name;
+    int tileDepth, threads;
+    bool shuffled;
+    std::string memory;
+  };
+  const std::vector<Case> cases = {{"tiles3-threads1", 3, 1, false, ""},
+                                   {"tiles4-threads2", 4, 2, false, ""},
+                                   {"one-tile", depth, 2, false, ""},
+                                   {"small-memory", 0, 2, false, smallMemory},
+                                   {"shuffled", 4, 2, true, ""}};
+  for (const Case& c : cases) {
+    BuildOptions o = optionsFor(c.shuffled ? shuffled : mesh, dir, c.name, depth);
+    o.tileDepth = c.tileDepth;
+    o.threads = c.threads;
+    if (!c.memory.empty()) o.memoryBudget = parseMemoryBudget(c.memory, "--memory");
+    expectLevels(want, tiledLevels(o), mesh + ", " + c.name);
+  }
+}
+
+}  // namespace
+
+TEST(ColourBuild, VertexColoursOfEveryTilingAreTheOctreeColours) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.ply", shuffledPly(dir), dir, "64M");
+}
+
+TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  // 128M: the 1024^2 texture's pyramid takes 16 MiB, the textures' quarter of 64M.
+  expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "128M");
+}
+
+TEST(ColourBuild, NoColourBuildsTheBytesOfABuildWithoutColour) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  BuildOptions off = optionsFor(kData + "LeePerrySmith.ply", dir, "off", 7);
+  off.colour = false;
+  off.tileDepth = 4;
+  off.keepWork = true;
+  const BuildReport report = build(off);
+  EXPECT_FALSE(report.coloured);
+  BuildOptions memory = optionsFor(kData + "LeePerrySmith.ply", dir, "memory", 7);
+  buildInMemory(memory);  // reads no colour
+  EXPECT_EQ(bytesOf(off.output), bytesOf(memory.output));
+  EXPECT_FALSE(fs::exists(WorkLayout(off.workDir).colourLevel(0)));
+}
+
+TEST(ColourBuild, AMissingTextureFailsNamingItsLineAndKeepsTheFinishedTiles) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  fs::copy_file(kData + "LeePerrySmith.obj", dir.file("head.obj"));
+  fs::copy_file(kData + "LeePerrySmith.mtl", dir.file("LeePerrySmith.mtl"));
+  BuildOptions o = optionsFor(dir.file("head.obj"), dir, "head", 6);
+  o.tileDepth = 3;
+  o.textureReader = SVODAG_TEXTURE_READER;
+  auto failure = [&](ErrorKind kind) {
+    try {
+      build(o);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), kind) << e.what();
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  // Missing from the start: the reader names the .mtl line.
+  std::string message = failure(ErrorKind::Input);
+  EXPECT_NE(message.find("LeePerrySmith.mtl:6: texture"), std::string::npos) << message;
+  EXPECT_NE(message.find("Map-COL.jpg"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(o.output));
+  // Gone after some tiles were built (stopped by --max-voxels): the tiles
+  // stage names it, and keeps the tiles.
+  fs::copy_file(kData + "Map-COL.jpg", dir.file("Map-COL.jpg"));
+  o.force = false;
+  o.maxVoxels = 3000;
+  failure(ErrorKind::Limit);
+  // Each tile colour file and when it was written: a reused tile is not written again.
+  const auto tiles = [&] {
+    std::map<std::string, fs::file_time_type> written;
+    for (const auto& e : fs::directory_iterator(WorkLayout(o.workDir).tilesFolder()))
+      if (e.path().extension() == ".colour") written[e.path()] = fs::last_write_time(e.path());
+    return written;
+  };
+  const auto kept = tiles();
+  EXPECT_GT(kept.size(), 0u);
+  fs::remove(dir.file("Map-COL.jpg"));
+  o.maxVoxels = 0;
+  message = failure(ErrorKind::Input);
+  EXPECT_NE(message.find("LeePerrySmith.mtl:6: texture"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(o.output));
+  EXPECT_EQ(tiles(), kept);
+  // Back again: the rerun reuses them and gives the same colours.
+  fs::copy_file(kData + "Map-COL.jpg", dir.file("Map-COL.jpg"));
+  expectLevels(inCoreLevels(dir.file("head.obj"), 6), tiledLevels(o), "resumed");
+  const auto after = tiles();
+  EXPECT_GT(after.size(), kept.size());
+  for (const auto& [path, time] : kept) EXPECT_EQ(after.at(path), time) << path;
+}
+
+TEST(ColourBuild, NanTextureCoordinatesFailNamingTheLine) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  writeBytes(dir.file("m.mtl"), "newmtl a\nKd 1 1 1\n");
+  writeBytes(dir.file("m.obj"),
+             "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nusemtl a\n"
+             "f 1/1 2/2 3/3\n");
+  BuildOptions o = optionsFor(dir.file("m.obj"), dir, "m", 5);
+  std::string message;
+  try {
+    build(o);
+  } catch (const Error& e) {
+    message = e.what();
+  }
+  EXPECT_NE(message.find("m.obj:6: vt"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(o.output));
+  // --no-colour reads the shape alone.
+  o.colour = false;
+  EXPECT_NO_THROW(build(o));
+}
+
+}  // namespace svodag
