@@ -40,6 +40,25 @@ TEST(MemoryPlan, SharesOfOneBudget) {
   EXPECT_EQ(plan.perTile(0), plan.tiles);
 }
 
+// A coloured build's textures take a share beside the tiles, out of the
+// tiles' half, and its tiles are no larger than a build's without colour.
+TEST(MemoryPlan, ColourSharesTheTilesHalfWithTheTextures) {
+  const uint64_t budget = uint64_t{256} << 20;
+  const MemoryPlan plain = MemoryPlan::of(budget), coloured = MemoryPlan::of(budget, true);
+  EXPECT_EQ(plain.textures, 0u);
+  EXPECT_EQ(coloured.textures, uint64_t{64} << 20);
+  EXPECT_EQ(coloured.tiles + coloured.textures, plain.tiles);
+  EXPECT_EQ(coloured.vertexStore, plain.vertexStore);
+  EXPECT_EQ(coloured.mergeBuffers, plain.mergeBuffers);
+  for (int depth : {10, 14, 18}) {
+    const int withColour = chooseTileDepth(depth, budget, 2, false, true);
+    EXPECT_LE(withColour, chooseTileDepth(depth, budget, 2));
+    EXPECT_LE(tileThreads(withColour, budget, 2, false, true), tileThreads(withColour, budget, 2));
+  }
+  // Deep enough for the budget to bind: colour's tiles are smaller.
+  EXPECT_LT(chooseTileDepth(14, budget, 2, false, true), chooseTileDepth(14, budget, 2));
+}
+
 // svodag merge --memory reaches the merge's buffers, not only its threads;
 // the output does not depend on them.
 TEST(MemoryPlan, TheMergeOfAPlanTakesItsShare) {
