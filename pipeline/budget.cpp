@@ -23,11 +23,12 @@ constexpr double kTileBytesPerFaceVoxel = 16.0;
 constexpr double kFaceVoxelsPerTileFace = 3.0;
 // A full brick of a solid tile: brick map, sort scratch, octree, reduction.
 constexpr double kBytesPerSolidBrick = 64.0;
-// What colour adds per voxel of a tile's surface (docs/colour.md): about two
-// 40-byte colour sums (ColourSums compacts them when they have doubled),
-// each voxel's 16-bit colour, the 32-byte cell sums of every level (about
-// 8/7 cells per voxel) and the file's triples.
-constexpr double kColourBytesPerFaceVoxel = 128.0;
+// What colour adds per voxel of a tile's surface (docs/colour.md): the
+// 40-byte colour sums, up to four per voxel in their vector before it is
+// compacted, each voxel's 16-bit colour, the 32-byte cell sums of every
+// level (about 8/7 cells per voxel) and the file's triples (measured: about
+// 80 MB more per tile of 317 K voxels, the head scan at depth 12).
+constexpr double kColourBytesPerFaceVoxel = 256.0;
 
 }  // namespace
 
@@ -95,8 +96,7 @@ double tileBytes(int k, bool solid, bool colour) {
 }  // namespace
 
 int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid, bool colour) {
-  const double perTile =
-      double(MemoryPlan::of(memoryBudget, colour).tiles) / std::max(1, threads);
+  const double perTile = double(MemoryPlan::of(memoryBudget, colour).tiles) / std::max(1, threads);
   int k = kMinDepth;
   while (k < depth && tileBytes(k + 1, solid, colour) <= perTile) ++k;
   // At least 512 tiles' worth of grid when the grid allows it, so that the
@@ -110,8 +110,8 @@ int chooseTileDepth(int depth, uint64_t memoryBudget, int threads, bool solid, b
 
 int tileThreads(int tileDepth, uint64_t memoryBudget, int threads, bool solid, bool colour) {
   // Fewer tiles at once when tiles had to be larger than the budget's share.
-  const double fit = double(MemoryPlan::of(memoryBudget, colour).tiles) /
-                     tileBytes(tileDepth, solid, colour);
+  const double fit =
+      double(MemoryPlan::of(memoryBudget, colour).tiles) / tileBytes(tileDepth, solid, colour);
   return std::clamp(int(fit), 1, std::max(1, threads));
 }
 

@@ -68,7 +68,8 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
       while (stream->next(batch, kBatchTriangles) > 0) {
         for (const Triangle& t : batch)
           for (const Point3& v : t.v) include(file.bounds, fileAny, v);
-        if (const std::vector<SurfaceColour>* colours = stream->colours(); colours && !file.coloured)
+        if (const std::vector<SurfaceColour>* colours = stream->colours();
+            colours && !file.coloured)
           file.coloured = std::any_of(colours->begin(), colours->end(),
                                       [](const SurfaceColour& c) { return c.coloured; });
         file.triangles += batch.size();

@@ -208,8 +208,36 @@ TEST(ColourBuild, VertexColoursOfEveryTilingAreTheOctreeColours) {
 TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
   if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
-  // 128M: the 1024^2 texture's pyramid takes 16 MiB, the textures' quarter of 64M.
-  expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "128M");
+  // 64M, the smallest: the 1024^2 texture's pyramid fits the textures' quarter, 16 MiB.
+  expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "64M");
+}
+
+// The textures have their share of --memory: more is refused before any tile.
+TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
+  const testing::ScratchDir dir("svodag-colour-build");
+  std::string ppm = "P6\n2048 2048\n255\n";
+  for (int i = 0; i < 2048 * 2048; ++i) ppm += {char(i & 255), char(i >> 11 & 255), char(7)};
+  writeBytes(dir.file("big.ppm"), ppm);
+  writeBytes(dir.file("m.mtl"), "newmtl a\nKd 1 1 1\nmap_Kd big.ppm\n");
+  writeBytes(dir.file("m.obj"),
+             "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl a\n"
+             "f 1/1 2/2 3/3\n");
+  BuildOptions o = optionsFor(dir.file("m.obj"), dir, "m", 5);
+  o.textureReader = SVODAG_TEXTURE_READER;
+  o.memoryBudget = parseMemoryBudget("64M", "--memory");
+  std::string message;
+  try {
+    build(o);
+  } catch (const Error& e) {
+    message = e.what();
+    EXPECT_EQ(e.kind(), ErrorKind::Usage);
+  }
+  EXPECT_NE(message.find("more than their 16 MiB of the 64 MiB --memory"), std::string::npos)
+      << message;
+  EXPECT_FALSE(fs::exists(o.output));
+  // With room for it, the build goes on to the colour levels.
+  o.memoryBudget = parseMemoryBudget("512M", "--memory");
+  EXPECT_EQ(tiledLevels(o).back().size(), inCoreLevels(dir.file("m.obj"), 5).back().size());
 }
 
 TEST(ColourBuild, NoColourBuildsTheBytesOfABuildWithoutColour) {

@@ -133,8 +133,7 @@ TrianglePartitioner::TrianglePartitioner(const TileGrid& grid, const WorldTransf
       by_(by),
       coloured_(coloured),
       bufferRecords_(std::max<size_t>(
-          kFirstBufferRecords,
-          bufferBytes / (coloured ? sizeof(ColouredRecord) : sizeof(Record)))),
+          kFirstBufferRecords, bufferBytes / (coloured ? sizeof(ColouredRecord) : sizeof(Record)))),
       bins_(std::make_unique<AtomicFileWriter>(std::move(binsPath))) {}
 
 TrianglePartitioner::~TrianglePartitioner() = default;
@@ -216,8 +215,7 @@ void TrianglePartitioner::flush(std::vector<R>& buffer) {
   out.reserve(chunk);
   for (size_t i = 0; i < buffer.size();) {
     size_t end = i;
-    while (end < buffer.size() && buffer[end].bin == buffer[i].bin &&
-           end - i < kMaxExtentTriangles)
+    while (end < buffer.size() && buffer[end].bin == buffer[i].bin && end - i < kMaxExtentTriangles)
       ++end;
     const uint64_t offset = bins_->written();
     XXH3_state_t* state = XXH3_createState();

@@ -82,10 +82,8 @@ void writeTextureList(const WorkDir& work, const std::vector<TextureRef>& refs) 
   nlohmann::json list = nlohmann::json::array();
   for (size_t i = 0; i < refs.size(); ++i) {
     const TextureRef& r = refs[i];
-    nlohmann::json entry = {{"path", r.path},
-                            {"place", r.place},
-                            {"wrap_u", int(r.wrapU)},
-                            {"wrap_v", int(r.wrapV)}};
+    nlohmann::json entry = {
+        {"path", r.path}, {"place", r.place}, {"wrap_u", int(r.wrapU)}, {"wrap_v", int(r.wrapV)}};
     if (r.decoded) {
       AtomicFileWriter texels(work.decodedTexture(i), false);
       texels.write(r.decoded->data(), r.decoded->size() * sizeof(float));
@@ -113,7 +111,8 @@ std::vector<TextureRef> readTextureList(const WorkLayout& work) {
       r.path = entry.at("path").get<std::string>();
       r.place = entry.at("place").get<std::string>();
       const int wrapU = entry.at("wrap_u").get<int>(), wrapV = entry.at("wrap_v").get<int>();
-      if (wrapU < 0 || wrapU > 2 || wrapV < 0 || wrapV > 2) throw damaged("a wrap mode out of range");
+      if (wrapU < 0 || wrapU > 2 || wrapV < 0 || wrapV > 2)
+        throw damaged("a wrap mode out of range");
       r.wrapU = WrapMode(wrapU), r.wrapV = WrapMode(wrapV);
       if (entry.contains("width")) {
         r.width = entry.at("width").get<int>(), r.height = entry.at("height").get<int>();
@@ -154,11 +153,11 @@ std::vector<Texture> loadTextures(const BuildContext& c) {
   for (const Texture& t : textures) bytes += t.bytes();
   if (bytes > c.memory.textures) {
     auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
-    throw Error(ErrorKind::Usage, c.sceneName + ": its " + std::to_string(textures.size()) +
-                                      " texture" + (textures.size() == 1 ? "" : "s") + " take " +
-                                      mib(bytes) + " with their pyramids, more than their " +
-                                      mib(c.memory.textures) + " of the " + mib(c.memory.total) +
-                                      " --memory: give more --memory, or --no-colour");
+    throw Error(ErrorKind::Usage,
+                c.sceneName + ": its textures (" + std::to_string(textures.size()) +
+                    ") take " + mib(bytes) + " with their pyramids, more than their " +
+                    mib(c.memory.textures) + " of the " + mib(c.memory.total) +
+                    " --memory: give more --memory, or --no-colour");
   }
   return textures;
 }
@@ -190,7 +189,9 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
     throw Error(ErrorKind::Input,
                 c.work.bins() + ": the plan's bins are missing or damaged (run svodag plan again)");
   const uint64_t binBytes =
-      uint64_t(double(report.triangles) * double(sizeof(Triangle) + (c.coloured ? sizeof(BinColour) : 0)) * 1.5) + (1u << 20);
+      uint64_t(double(report.triangles) *
+               double(sizeof(Triangle) + (c.coloured ? sizeof(BinColour) : 0)) * 1.5) +
+      (1u << 20);
   checkFreeSpace(c.work.root(), binBytes, "partitioning the triangles");
   checkDiskLimit(c.options.maxDisk, 0, binBytes, "before partitioning the triangles");
   c.interrupter.check("before the partition");
@@ -244,8 +245,7 @@ std::unique_ptr<TriangleBins> partitionStage(const BuildContext& c,
 // tile of its column). Tiles the journal has, whose files check out, stay.
 // Returns the tiles that hold voxels, in order.
 std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bins,
-                                   BuildReport& report,
-                                   std::vector<TileColourFile>* colourFiles) {
+                                   BuildReport& report, std::vector<TileColourFile>* colourFiles) {
   if (c.coloured != bins.coloured())
     throw Error(ErrorKind::Internal, c.work.bins() + ": bins with colour for a build without");
   std::vector<uint64_t> tiles;
@@ -283,10 +283,10 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
                SvdagFile::open(c.work.tile(tile)).contents().headerChecksum == it->second.checksum;
         // A coloured build's tile: its colours too.
         const std::string colours = c.work.tileColours(tile);
-        good = good && it->second.coloured == c.coloured &&
-               (!c.coloured || (std::filesystem::file_size(colours, error) ==
-                                    it->second.colourBytes &&
-                                !error && fileChecksum(colours) == it->second.colourChecksum));
+        good =
+            good && it->second.coloured == c.coloured &&
+            (!c.coloured || (std::filesystem::file_size(colours, error) == it->second.colourBytes &&
+                             !error && fileChecksum(colours) == it->second.colourChecksum));
       } catch (const Error&) {
         good = false;
       }
@@ -354,10 +354,9 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   std::atomic<bool> failed{false};
   std::mutex finishedLock;
   VoxelizeStats totals;
-  report.tileThreads =
-      std::min(tileThreads(c.grid.tileDepth, c.memory.total, c.threads, c.fill == Fill::Solid,
-                           c.coloured),
-               int(std::max<size_t>(1, todo.size())));
+  report.tileThreads = std::min(
+      tileThreads(c.grid.tileDepth, c.memory.total, c.threads, c.fill == Fill::Solid, c.coloured),
+      int(std::max<size_t>(1, todo.size())));
   // Each tile in flight gets its share of the half of the budget the tiles
   // have: a tile whose voxels need more (a few triangles across a deep grid)
   // is refused with the figures instead of taking the machine's memory.

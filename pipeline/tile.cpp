@@ -12,18 +12,17 @@ namespace svodag {
 
 TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& bins, uint64_t bin,
                       const WorldTransform& transform, VoxelMode mode, Fill fill,
-                      const std::string& path, uint64_t memoryShare,
-                      const TileColourJob* colour) {
+                      const std::string& path, uint64_t memoryShare, const TileColourJob* colour) {
   Voxelizer voxelizer(transform, grid.depth, mode, fill);
   if (memoryShare > 0) voxelizer.setMemoryLimit(memoryShare);
   const auto first = grid.firstCell(tile);
   voxelizer.setWindow(first, grid.lastCell(tile));
   if (colour) {
     voxelizer.enableColour(*colour->textures);
-    bins.readColoured(bin, [&](std::span<const Triangle> triangles,
-                               std::span<const SurfaceColour> colours) {
-      voxelizer.add(triangles, colours);
-    });
+    bins.readColoured(
+        bin, [&](std::span<const Triangle> triangles, std::span<const SurfaceColour> colours) {
+          voxelizer.add(triangles, colours);
+        });
   } else {
     bins.read(bin, [&](std::span<const Triangle> triangles) { voxelizer.add(triangles); });
   }

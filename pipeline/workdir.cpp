@@ -81,9 +81,7 @@ std::string WorkLayout::tile(uint64_t index) const {
   return tilesFolder() + "/" + hex64(index) + ".svdag";
 }
 
-std::string WorkLayout::level(int globalLevel) const {
-  return levelFile(globalLevel, "bin");
-}
+std::string WorkLayout::level(int globalLevel) const { return levelFile(globalLevel, "bin"); }
 
 std::string WorkLayout::levelFile(int globalLevel, const char* extension) const {
   char name[40];
