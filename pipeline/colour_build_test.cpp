@@ -212,6 +212,36 @@ TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
   expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "64M");
 }
 
+// A glTF's texture, decoded by its reader, travels through the work
+// directory (bins/texture-0.rgb32f) to the tiles: plan, two shards, merge.
+TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  const std::string glb = kData + "LeePerrySmith_plain.glb";
+  BuildOptions o = optionsFor(glb, dir, "glb", 6);
+  o.tileDepth = 3;
+  o.planOnly = true;
+  build(o);
+  EXPECT_TRUE(fs::exists(WorkLayout(o.workDir).decodedTexture(0)));
+  for (int shard = 0; shard < 2; ++shard) {
+    ShardOptions s;
+    s.workDir = o.workDir, s.shard = shard, s.shards = 2, s.threads = 1;
+    buildShard(s);
+  }
+  MergePlanOptions merge;
+  merge.workDir = o.workDir, merge.output = o.output, merge.keepWork = true;
+  try {
+    mergePlanned(merge);
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("colour attributes are not written yet"),
+              std::string::npos)
+        << e.what();
+  }
+  Levels got;
+  for (int g = 0; g <= 6; ++g) got.push_back(bytesOf(WorkLayout(o.workDir).colourLevel(g)));
+  expectLevels(inCoreLevels(glb, 6), got, "plan, shards, merge");
+}
+
 // The textures have their share of --memory: more is refused before any tile.
 TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
   const testing::ScratchDir dir("svodag-colour-build");

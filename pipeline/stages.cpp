@@ -530,7 +530,10 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                 const std::vector<ColourLevelSource>& colourLevels,
                 const std::vector<SourceFile>& sources, BuildReport& report) {
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
-  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20),
+  std::vector<std::string> colourFiles;
+  for (const ColourLevelSource& level : colourLevels) colourFiles.push_back(level.file);
+  checkFreeSpace(outputDir.empty() ? "." : outputDir,
+                 filesBytes(merged.levelFiles) + filesBytes(colourFiles) + (1u << 20),
                  "writing " + c.options.output);
   c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
