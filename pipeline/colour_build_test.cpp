@@ -69,24 +69,33 @@ void splitByLevel(const DagView& dag, int level, uint64_t ref, const std::vector
 }
 
 // The whole mesh voxelized and coloured in memory, as the build grids it.
-Levels inCoreLevels(const std::string& mesh, int depth) {
+Levels inCoreLevels(const std::vector<std::string>& meshes, int depth) {
   ReadOptions read;
   read.colour = true;
-  auto stream = openTriangleStream(mesh, read);
   std::vector<Triangle> triangles, batch;
   std::vector<SurfaceColour> colours;
-  while (stream->next(batch, 4096) > 0) {
-    triangles.insert(triangles.end(), batch.begin(), batch.end());
-    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  std::vector<TextureRef> refs;
+  for (const std::string& mesh : meshes) {
+    auto stream = openTriangleStream(mesh, read);
+    const int32_t base = int32_t(refs.size());
+    while (stream->next(batch, 4096) > 0) {
+      triangles.insert(triangles.end(), batch.begin(), batch.end());
+      for (size_t i = 0; i < batch.size(); ++i) {
+        SurfaceColour c = stream->colours() ? (*stream->colours())[i] : SurfaceColour{};
+        if (c.texture >= 0) c.texture += base;
+        colours.push_back(c);
+      }
+    }
+    for (const TextureRef& r : stream->textures()) refs.push_back(r);
   }
-  const std::vector<Texture> textures = readTextures(stream->textures(), SVODAG_TEXTURE_READER);
+  const std::vector<Texture> textures = readTextures(refs, SVODAG_TEXTURE_READER);
   Bounds bounds{triangles[0].v[0], triangles[0].v[0]};
   for (const Triangle& t : triangles)
     for (const Point3& v : t.v)
       for (int a = 0; a < 3; ++a)
         bounds.min[a] = std::min(bounds.min[a], v[a]),
         bounds.max[a] = std::max(bounds.max[a], v[a]);
-  Voxelizer voxelizer(fitGrid(bounds, depth, mesh), depth, VoxelMode::Conservative);
+  Voxelizer voxelizer(fitGrid(bounds, depth, meshes[0]), depth, VoxelMode::Conservative);
   voxelizer.enableColour(textures);
   voxelizer.add(triangles, colours);
   const VoxelSet voxels = voxelizer.finish();
@@ -99,6 +108,10 @@ Levels inCoreLevels(const std::string& mesh, int depth) {
   splitByLevel(dag.view(), 0, 0, pre, node, levels);
   EXPECT_EQ(node, pre.size());
   return levels;
+}
+
+Levels inCoreLevels(const std::string& mesh, int depth) {
+  return inCoreLevels(std::vector<std::string>{mesh}, depth);
 }
 
 // A tiled build that keeps its work directory; its colour level files.
@@ -210,6 +223,36 @@ TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
   const testing::ScratchDir dir("svodag-colour-build");
   // 64M, the smallest: the 1024^2 texture's pyramid fits the textures' quarter, 16 MiB.
   expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "64M");
+}
+
+// An uncoloured input beside a coloured one: its tiles have no known voxel
+// and take the colour from above them, as octreeColours hands it down.
+TEST(ColourBuild, UncolouredTilesTakeTheColourFromAbove) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  const std::string head = kData + "LeePerrySmith.ply";
+  auto stream = openTriangleStream(head);
+  std::vector<Triangle> batch;
+  double top[3] = {-1e30, -1e30, -1e30};
+  while (stream->next(batch, 4096) > 0)
+    for (const Triangle& t : batch)
+      for (const Point3& v : t.v)
+        for (int a = 0; a < 3; ++a) top[a] = std::max(top[a], v[a]);
+  // A plane beyond the head's far corner, with no colour (an OBJ without MTL).
+  std::string obj;
+  for (const auto& v : {std::array<double, 3>{top[0] + 0.05, top[1], top[2]},
+                        {top[0] + 0.25, top[1] + 0.2, top[2]},
+                        {top[0] + 0.05, top[1] + 0.2, top[2] + 0.2}})
+    obj += "v " + std::to_string(v[0]) + " " + std::to_string(v[1]) + " " + std::to_string(v[2]) +
+           "\n";
+  writeBytes(dir.file("plane.obj"), obj + "f 1 2 3\n");
+  const Levels want = inCoreLevels({head, dir.file("plane.obj")}, 7);
+  for (int tileDepth : {3, 5}) {
+    BuildOptions o = optionsFor(head, dir, "two" + std::to_string(tileDepth), 7);
+    o.inputs.push_back(dir.file("plane.obj"));
+    o.tileDepth = tileDepth;
+    expectLevels(want, tiledLevels(o), "head and plane, tile depth " + std::to_string(tileDepth));
+  }
 }
 
 // A glTF's texture, decoded by its reader, travels through the work
