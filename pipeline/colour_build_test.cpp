@@ -285,6 +285,29 @@ TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
   expectLevels(inCoreLevels(glb, 6), got, "plan, shards, merge");
 }
 
+// A textures' list cut short by hand is an error naming the bins, not a
+// texture read past the list.
+TEST(ColourBuild, ATextureListCutShortIsRefused) {
+  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
+  const testing::ScratchDir dir("svodag-colour-build");
+  BuildOptions o = optionsFor(kData + "LeePerrySmith.obj", dir, "cut", 5);
+  o.tileDepth = 3;
+  o.planOnly = true;
+  build(o);
+  writeBytes(WorkLayout(o.workDir).textures(), "[]");
+  ShardOptions s;
+  s.workDir = o.workDir;
+  std::string message;
+  try {
+    buildShard(s);
+  } catch (const Error& e) {
+    message = e.what();
+    EXPECT_EQ(e.kind(), ErrorKind::Format);
+  }
+  EXPECT_NE(message.find("triangles.bin: bin "), std::string::npos) << message;
+  EXPECT_NE(message.find("the partition lists 0 textures"), std::string::npos) << message;
+}
+
 // The textures have their share of --memory: more is refused before any tile.
 TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
   const testing::ScratchDir dir("svodag-colour-build");

@@ -98,6 +98,7 @@ class TriangleBins {
   TriangleBins(const TriangleBins&) = delete;
   TriangleBins& operator=(const TriangleBins&) = delete;
 
+  const std::string& path() const { return binsPath_; }
   // Bins that hold a triangle, ascending.
   std::vector<uint64_t> bins() const;
   uint64_t triangles(uint64_t bin) const;

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/error.h"
 #include "core/svo.h"
 #include "formats/svdag.h"
 #include "core/reduce.h"
@@ -21,6 +22,15 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
     voxelizer.enableColour(*colour->textures);
     bins.readColoured(
         bin, [&](std::span<const Triangle> triangles, std::span<const SurfaceColour> colours) {
+          // The bins and the textures' list are the partition's; a list cut
+          // short by hand must not index past the textures.
+          for (const SurfaceColour& c : colours)
+            if (c.coloured && c.texture >= int64_t(colour->textures->size()))
+              throw Error(ErrorKind::Format,
+                          bins.path() + ": bin " + std::to_string(bin) + ": a triangle of texture " +
+                              std::to_string(c.texture) + ", the partition lists " +
+                              std::to_string(colour->textures->size()) +
+                              " textures (remove the work directory or give --force)");
           voxelizer.add(triangles, colours);
         });
   } else {
