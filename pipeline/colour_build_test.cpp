@@ -176,6 +176,18 @@ std::string shuffledObj(const testing::ScratchDir& dir) {
   return dir.file("shuffled.obj");
 }
 
+// The message of the error `run` throws (of kind `kind`); "no error" when none.
+template <class Run>
+std::string errorOf(Run run, ErrorKind kind) {
+  try {
+    run();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), kind) << e.what();
+    return e.what();
+  }
+  return "no error";
+}
+
 void expectLevels(const Levels& want, const Levels& got, const std::string& what) {
   ASSERT_EQ(want.size(), got.size()) << what;
   for (size_t g = 0; g < want.size(); ++g) {
@@ -297,13 +309,7 @@ TEST(ColourBuild, ATextureListCutShortIsRefused) {
   writeBytes(WorkLayout(o.workDir).textures(), "[]");
   ShardOptions s;
   s.workDir = o.workDir;
-  std::string message;
-  try {
-    buildShard(s);
-  } catch (const Error& e) {
-    message = e.what();
-    EXPECT_EQ(e.kind(), ErrorKind::Format);
-  }
+  const std::string message = errorOf([&] { buildShard(s); }, ErrorKind::Format);
   EXPECT_NE(message.find("triangles.bin: bin "), std::string::npos) << message;
   EXPECT_NE(message.find("the partition lists 0 textures"), std::string::npos) << message;
 }
@@ -321,13 +327,7 @@ TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
   BuildOptions o = optionsFor(dir.file("m.obj"), dir, "m", 5);
   o.textureReader = SVODAG_TEXTURE_READER;
   o.memoryBudget = parseMemoryBudget("64M", "--memory");
-  std::string message;
-  try {
-    build(o);
-  } catch (const Error& e) {
-    message = e.what();
-    EXPECT_EQ(e.kind(), ErrorKind::Usage);
-  }
+  const std::string message = errorOf([&] { build(o); }, ErrorKind::Usage);
   EXPECT_NE(message.find("more than their 16 MiB of the 64 MiB --memory"), std::string::npos)
       << message;
   EXPECT_FALSE(fs::exists(o.output));
@@ -359,15 +359,7 @@ TEST(ColourBuild, AMissingTextureFailsNamingItsLineAndKeepsTheFinishedTiles) {
   BuildOptions o = optionsFor(dir.file("head.obj"), dir, "head", 6);
   o.tileDepth = 3;
   o.textureReader = SVODAG_TEXTURE_READER;
-  auto failure = [&](ErrorKind kind) {
-    try {
-      build(o);
-    } catch (const Error& e) {
-      EXPECT_EQ(e.kind(), kind) << e.what();
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  auto failure = [&](ErrorKind kind) { return errorOf([&] { build(o); }, kind); };
   // Missing from the start: the reader names the .mtl line.
   std::string message = failure(ErrorKind::Input);
   EXPECT_NE(message.find("LeePerrySmith.mtl:6: texture"), std::string::npos) << message;
@@ -410,12 +402,7 @@ TEST(ColourBuild, NanTextureCoordinatesFailNamingTheLine) {
              "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 0\nvt 0 1\nusemtl a\n"
              "f 1/1 2/2 3/3\n");
   BuildOptions o = optionsFor(dir.file("m.obj"), dir, "m", 5);
-  std::string message;
-  try {
-    build(o);
-  } catch (const Error& e) {
-    message = e.what();
-  }
+  const std::string message = errorOf([&] { build(o); }, ErrorKind::Input);
   EXPECT_NE(message.find("m.obj:6: vt"), std::string::npos) << message;
   EXPECT_FALSE(fs::exists(o.output));
   // --no-colour reads the shape alone.

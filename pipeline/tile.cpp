@@ -27,9 +27,9 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
           for (const SurfaceColour& c : colours)
             if (c.coloured && c.texture >= int64_t(colour->textures->size()))
               throw Error(ErrorKind::Format,
-                          bins.path() + ": bin " + std::to_string(bin) + ": a triangle of texture " +
-                              std::to_string(c.texture) + ", the partition lists " +
-                              std::to_string(colour->textures->size()) +
+                          bins.path() + ": bin " + std::to_string(bin) +
+                              ": a triangle of texture " + std::to_string(c.texture) +
+                              ", the partition lists " + std::to_string(colour->textures->size()) +
                               " textures (remove the work directory or give --force)");
           voxelizer.add(triangles, colours);
         });
