@@ -515,11 +515,16 @@ std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
   for (const auto& t : colourFiles) paths.push_back(t.path);
   checkFreeSpace(c.work.root(), filesBytes(paths) + (1u << 20), "before merging the colours");
   c.interrupter.check("before merging the colours");
-  return mergeTileColours(c.grid, colourFiles, [&](int g) {
+  c.progress.beginStage("colour", uint64_t(c.grid.depth) + 1, "levels");
+  std::vector<ColourLevelSource> levels = mergeTileColours(c.grid, colourFiles, [&](int g) {
+    if (g > 0) c.progress.advance();
     crashPoint("colour-level");
     c.interrupter.check("while merging the colours");
     return c.work.colourLevel(g);
   });
+  c.progress.advance();
+  c.progress.endStage();
+  return levels;
 }
 
 // Stage 5: the file, atomically: it exists whole or not at all.
