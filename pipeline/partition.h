@@ -81,10 +81,10 @@ class TrianglePartitioner {
   WorldTransform transform_;
   BinBy by_;
   bool coloured_;
-  size_t bufferRecords_;  // the share of memory the buffer may take, in records
-  std::vector<Record> buffer_;                  // plain partitions
+  size_t bufferRecords_;        // the share of memory the buffer may take, in records
+  std::vector<Record> buffer_;  // plain partitions
   std::vector<ColouredRecord> colouredBuffer_;  // coloured ones
-  std::vector<uint64_t> extents_;  // bin, offset, count, checksum: four words each
+  std::vector<uint64_t> extents_;               // bin, offset, count, checksum: four words each
   std::unique_ptr<AtomicFileWriter> bins_;
   PartitionSummary summary_;
 };

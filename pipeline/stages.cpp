@@ -153,11 +153,11 @@ std::vector<Texture> loadTextures(const BuildContext& c) {
   for (const Texture& t : textures) bytes += t.bytes();
   if (bytes > c.memory.textures) {
     auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
-    throw Error(ErrorKind::Usage,
-                c.sceneName + ": its textures (" + std::to_string(textures.size()) +
-                    ") take " + mib(bytes) + " with their pyramids, more than their " +
-                    mib(c.memory.textures) + " of the " + mib(c.memory.total) +
-                    " --memory: give more --memory, or --no-colour");
+    throw Error(ErrorKind::Usage, c.sceneName + ": its textures (" +
+                                      std::to_string(textures.size()) + ") take " + mib(bytes) +
+                                      " with their pyramids, more than their " +
+                                      mib(c.memory.textures) + " of the " + mib(c.memory.total) +
+                                      " --memory: give more --memory, or --no-colour");
   }
   return textures;
 }
