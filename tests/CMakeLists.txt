@@ -26,6 +26,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
@@ -91,6 +92,9 @@ add_test(NAME serve_attack
           $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME colour_resume_after_kill
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_resume_test.sh $<TARGET_FILE:svodag> /work/shared/data/colour/lee-perry-smith)
+set_tests_properties(colour_resume_after_kill PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME cancel_resumes
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
