@@ -32,7 +32,7 @@ namespace {
 namespace fs = std::filesystem;
 using Levels = std::vector<std::vector<uint8_t>>;
 
-const std::string kData = "/work/shared/data/colour/lee-perry-smith/";
+const std::string kData = std::string(SVODAG_SOURCE_DIR) + "/data/colour/lee-perry-smith/";
 
 std::vector<uint8_t> bytesOf(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -225,13 +225,11 @@ void expectTilingsGiveTheOctreeColours(const std::string& mesh, const std::strin
 }  // namespace
 
 TEST(ColourBuild, VertexColoursOfEveryTilingAreTheOctreeColours) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.ply", shuffledPly(dir), dir, "64M");
 }
 
 TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   // 64M, the smallest: the 1024^2 texture's pyramid fits the textures' quarter, 16 MiB.
   expectTilingsGiveTheOctreeColours(kData + "LeePerrySmith.obj", shuffledObj(dir), dir, "64M");
@@ -240,7 +238,6 @@ TEST(ColourBuild, TextureColoursOfEveryTilingAreTheOctreeColours) {
 // An uncoloured input beside a coloured one: its tiles have no known voxel
 // and take the colour from above them, as octreeColours hands it down.
 TEST(ColourBuild, UncolouredTilesTakeTheColourFromAbove) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   const std::string head = kData + "LeePerrySmith.ply";
   auto stream = openTriangleStream(head);
@@ -270,7 +267,6 @@ TEST(ColourBuild, UncolouredTilesTakeTheColourFromAbove) {
 // A glTF's texture, decoded by its reader, travels through the work
 // directory (bins/texture-0.rgb32f) to the tiles: plan, two shards, merge.
 TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   const std::string glb = kData + "LeePerrySmith_plain.glb";
   BuildOptions o = optionsFor(glb, dir, "glb", 6);
@@ -300,7 +296,6 @@ TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
 // A textures' list cut short by hand is an error naming the bins, not a
 // texture read past the list.
 TEST(ColourBuild, ATextureListCutShortIsRefused) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   BuildOptions o = optionsFor(kData + "LeePerrySmith.obj", dir, "cut", 5);
   o.tileDepth = 3;
@@ -337,7 +332,6 @@ TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
 }
 
 TEST(ColourBuild, NoColourBuildsTheBytesOfABuildWithoutColour) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   BuildOptions off = optionsFor(kData + "LeePerrySmith.ply", dir, "off", 7);
   off.colour = false;
@@ -352,7 +346,6 @@ TEST(ColourBuild, NoColourBuildsTheBytesOfABuildWithoutColour) {
 }
 
 TEST(ColourBuild, AMissingTextureFailsNamingItsLineAndKeepsTheFinishedTiles) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   fs::copy_file(kData + "LeePerrySmith.obj", dir.file("head.obj"));
   fs::copy_file(kData + "LeePerrySmith.mtl", dir.file("LeePerrySmith.mtl"));
@@ -395,7 +388,6 @@ TEST(ColourBuild, AMissingTextureFailsNamingItsLineAndKeepsTheFinishedTiles) {
 }
 
 TEST(ColourBuild, NanTextureCoordinatesFailNamingTheLine) {
-  if (!fs::exists(kData)) GTEST_SKIP() << "no sample data at " << kData;
   const testing::ScratchDir dir("svodag-colour-build");
   writeBytes(dir.file("m.mtl"), "newmtl a\nKd 1 1 1\n");
   writeBytes(dir.file("m.obj"),

@@ -93,8 +93,7 @@ add_test(NAME serve_attack
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME colour_resume_after_kill
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_resume_test.sh $<TARGET_FILE:svodag> /work/shared/data/colour/lee-perry-smith)
-set_tests_properties(colour_resume_after_kill PROPERTIES SKIP_RETURN_CODE 77)
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
 add_test(NAME cancel_resumes
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits

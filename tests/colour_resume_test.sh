@@ -4,12 +4,12 @@
 # colour level files as an uninterrupted build; plan, tile and merge give
 # them too; --no-colour builds without them; --colour-error is checked.
 #   tests/colour_resume_test.sh SVODAG_BINARY DATA_DIR
-# DATA_DIR holds LeePerrySmith.{obj,mtl,ply} and Map-COL.jpg; skipped (77) without it.
+# DATA_DIR holds LeePerrySmith.{obj,mtl,ply} and Map-COL.jpg (data/colour/lee-perry-smith).
 set -euo pipefail
 exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for each killed child is expected noise
 svodag=$1
 data=$2
-[ -f "$data/LeePerrySmith.obj" ] || { echo "colour_resume_test: no sample data in $data: skipped"; exit 77; }
+[ -f "$data/LeePerrySmith.obj" ] || { echo "colour_resume_test: FAIL: no sample data in $data" >&2; exit 1; }
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 fail() { echo "colour_resume_test: FAIL: $*" >&2; exit 1; }

@@ -7,7 +7,7 @@
 # its time is that of every stage but the file's.
 set -euo pipefail
 svodag=${1:-build/apps/svodag}
-data=${2:-/work/shared/data/colour/lee-perry-smith}
+data=${2:-$(dirname "$0")/../../data/colour/lee-perry-smith}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 printf 'mesh\tdepth\tcolour\tseconds\tpeak_rss_mib\n'
