@@ -1,6 +1,8 @@
 // The texture reader module: a file in, RGB floats out, through OpenImageIO.
 #include "formats/texture_reader.h"
 
+#include "formats/mesh/surface_colour.h"
+
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
@@ -27,8 +29,7 @@ extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* imag
   const OIIO::ImageSpec& spec = in->spec();
   const int channels = spec.nchannels;
   // A picture a mesh can use: at most 65536 texels a side and 2^30 in all.
-  if (spec.width <= 0 || spec.height <= 0 || spec.width > 65536 || spec.height > 65536 ||
-      int64_t(spec.width) * spec.height > (int64_t{1} << 30) || channels <= 0)
+  if (!svodag::isTextureSize(spec.width, spec.height) || channels <= 0)
     return fail(error, errorSize,
                 "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
                     " texels and " + std::to_string(channels) +

@@ -13,6 +13,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/colour_read_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/colour_attack_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/gltf_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp

@@ -5,6 +5,9 @@
 // TEXCOORD_n. The whole model is held in memory while it is read.
 // Debian's header-only route (its README.Debian): the implementation in
 // this file, stb_image from libstb for the images, nlohmann-json for the JSON.
+// Before tinygltf, which declares it under hidden visibility.
+#include <unistd.h>
+
 #define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE_WRITE
 #include <tiny_gltf.h>
@@ -13,11 +16,13 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <span>
 
 #include <draco/compression/decode.h>
 #include <draco/mesh/mesh.h>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/mesh/readers.h"
 
 namespace svodag {
@@ -72,7 +77,22 @@ WrapMode wrapOf(int mode) {
                                                          : WrapMode::Repeat;
 }
 
-// An accessor's elements, checked against its buffer.
+// The bytes of buffer view `index`, checked to lie inside its buffer (without overflow: offsets
+// and lengths are any u64 the JSON gives).
+std::span<const unsigned char> viewBytes(const tinygltf::Model& model, int index,
+                                         const std::string& at) {
+  if (index < 0 || size_t(index) >= model.bufferViews.size())
+    throwInputError(at + ": no buffer view " + std::to_string(index));
+  const tinygltf::BufferView& view = model.bufferViews[size_t(index)];
+  if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
+    throwInputError(at + ": buffer view " + std::to_string(index) + " has no buffer");
+  const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
+  if (view.byteLength > buffer.size() || view.byteOffset > buffer.size() - view.byteLength)
+    throwInputError(at + ": buffer view " + std::to_string(index) + " lies outside its buffer");
+  return {buffer.data() + view.byteOffset, view.byteLength};
+}
+
+// An accessor's elements, checked against its buffer view.
 class AccessorView {
  public:
   AccessorView() = default;
@@ -82,12 +102,8 @@ class AccessorView {
     const tinygltf::Accessor& a = model.accessors[size_t(index)];
     const std::string at = where + ": accessor " + std::to_string(index);
     if (a.sparse.isSparse) throwInputError(at + ": sparse accessors are not supported");
-    if (a.bufferView < 0 || size_t(a.bufferView) >= model.bufferViews.size())
-      throwInputError(at + ": no buffer view");
+    const std::span<const unsigned char> bytes = viewBytes(model, a.bufferView, at);
     const tinygltf::BufferView& view = model.bufferViews[size_t(a.bufferView)];
-    if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
-      throwInputError(at + ": no buffer");
-    const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
     components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
     const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(a.componentType));
     if (components_ <= 0 || componentBytes <= 0)
@@ -97,13 +113,15 @@ class AccessorView {
     count_ = a.count;
     const size_t element = size_t(components_) * size_t(componentBytes);
     stride_ = view.byteStride ? view.byteStride : element;
-    const uint64_t start = uint64_t(view.byteOffset) + a.byteOffset;
-    const uint64_t need = count_ == 0 ? 0 : uint64_t(stride_) * (count_ - 1) + element;
-    if (a.byteOffset + need > view.byteLength || start + need > buffer.size() || stride_ < element)
+    // The last element's end, a.byteOffset + stride * (count - 1) + element, within the view.
+    const uint64_t room = a.byteOffset > bytes.size() ? 0 : bytes.size() - a.byteOffset;
+    const bool fits =
+        count_ == 0 || (element <= room && (count_ - 1) <= (room - element) / stride_);
+    if (a.byteOffset > bytes.size() || !fits || stride_ < element)
       throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
                       std::to_string(a.bufferView) + " of " + std::to_string(view.byteLength) +
                       " bytes");
-    data_ = buffer.data() + start;
+    data_ = bytes.data() + a.byteOffset;
   }
 
   // Values decoded elsewhere (a Draco primitive's), `components` floats or one u32 each.
@@ -122,6 +140,7 @@ class AccessorView {
 
   size_t count() const { return count_; }
   int components() const { return components_; }
+  int componentType() const { return type_; }
   double get(size_t i, int c) const {
     const unsigned char* p = data_ + i * stride_;
     auto load = [&](auto v) {
@@ -207,10 +226,9 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks(
-        {&tinygltf::FileExists, &keepPath, &tinygltf::ReadWholeFile, &refuseWrite, nullptr});
+    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, nullptr});
     // --no-colour decodes no image.
-    loader.SetImageLoader(colour_ ? &tinygltf::LoadImageData : &skipImage, nullptr);
+    loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
     bool ok;
     if (source.bytes) {
       const auto* data = reinterpret_cast<const unsigned char*>(source.bytes->data());
@@ -225,9 +243,18 @@ class GltfTriangleStream final : public TriangleStream {
     if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
+    visited_.assign(model_.nodes.size(), false);
     if (model_.scenes.empty()) {
+      // No scene: every root node (each child is drawn under its parent only).
+      std::vector<bool> isChild(model_.nodes.size(), false);
+      for (const tinygltf::Node& node : model_.nodes)
+        for (int child : node.children)
+          if (child >= 0 && size_t(child) < isChild.size()) isChild[size_t(child)] = true;
       for (size_t n = 0; n < model_.nodes.size(); ++n)
-        visit(int(n), identity(), 0);  // no scene: every node
+        if (!isChild[n]) visit(int(n), identity(), 0);
+      // Nodes that are all someone's child lie on cycles.
+      for (size_t n = 0; n < model_.nodes.size(); ++n)
+        if (!visited_[n]) visit(int(n), identity(), 0);
     } else {
       if (size_t(scene) >= model_.scenes.size())
         throwInputError(path() + ": scene " + std::to_string(scene) + " does not exist");
@@ -238,6 +265,36 @@ class GltfTriangleStream final : public TriangleStream {
   static bool skipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int,
                         const unsigned char*, int, void*) {
     return true;
+  }
+  // An image's size is read before it is decoded: a few bytes can declare a huge picture.
+  static bool loadImage(tinygltf::Image* image, const int index, std::string* err,
+                        std::string* warn, int width, int height, const unsigned char* bytes,
+                        int size, void* user) {
+    int w = 0, h = 0, channels = 0;
+    if (stbi_info_from_memory(bytes, size, &w, &h, &channels) && !isTextureSize(w, h)) {
+      *err = "image " + std::to_string(index) + ": an image of " + std::to_string(w) + " x " +
+             std::to_string(h) + " texels is larger than a texture may be (" +
+             std::to_string(kMaxTextureSide) + " a side, " + std::to_string(kMaxTextureTexels) +
+             " in all)";
+      return false;
+    }
+    return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, user);
+  }
+  // Buffers and images by URI: regular files only (tinygltf's own would wait on a FIFO forever).
+  static bool fileExists(const std::string& path, void*) {
+    return ::access(path.c_str(), F_OK) == 0;
+  }
+  static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
+                            const std::string& path, void*) {
+    try {
+      out->clear();
+      readFileInChunks(path,
+                       [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
+      return true;
+    } catch (const Error& e) {
+      *err = e.what();
+      return false;
+    }
   }
   static std::string keepPath(const std::string& path, void*) { return path; }
   static bool refuseWrite(std::string* err, const std::string&, const std::vector<unsigned char>&,
@@ -254,9 +311,14 @@ class GltfTriangleStream final : public TriangleStream {
   void visit(int index, const Matrix& parent, int depth) {
     if (index < 0 || size_t(index) >= model_.nodes.size())
       throwInputError(path() + ": node " + std::to_string(index) + " does not exist");
+    // Each node once: a node reached twice would be drawn once per path, 2^n times for n levels.
+    if (visited_[size_t(index)])
+      throwInputError(path() + ": node " + std::to_string(index) +
+                      " has more than one parent or lies on a cycle (glTF nodes form a forest)");
+    visited_[size_t(index)] = true;
     if (depth > 64)
       throwInputError(path() + ": node " + std::to_string(index) +
-                      ": nodes nested more than 64 deep (a cycle?)");
+                      ": nodes nested more than 64 deep");
     const tinygltf::Node& node = model_.nodes[size_t(index)];
     const Matrix m = multiply(parent, localMatrix(node));
     if (node.mesh >= 0) {
@@ -297,6 +359,13 @@ class GltfTriangleStream final : public TriangleStream {
     if (d.positions.components() != 3) throwInputError(d.where + ": POSITION is not a VEC3");
     if (primitive.indices >= 0) {
       d.indices = AccessorView(model_, primitive.indices, d.where + " indices");
+      // Anything else (floats, signed values) converts to no index, or to one C++ leaves undefined.
+      const int type = d.indices.componentType();
+      if (d.indices.components() != 1 || (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+                                           type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+                                           type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
+        throwInputError(d.where + " indices: accessor " + std::to_string(primitive.indices) +
+                        ": indices must be SCALAR unsigned bytes, shorts or ints");
       d.indexed = true;
     }
     if (colour_) addColour(primitive, attribute, d);
@@ -329,17 +398,9 @@ class GltfTriangleStream final : public TriangleStream {
     const tinygltf::Value& ids = extension.Get("attributes");
     if (!viewIndex.IsInt() || !ids.IsObject())
       throwInputError(at + ": no bufferView or attributes");
-    const int v = viewIndex.GetNumberAsInt();
-    if (v < 0 || size_t(v) >= model_.bufferViews.size())
-      throwInputError(at + ": no buffer view " + std::to_string(v));
-    const tinygltf::BufferView& view = model_.bufferViews[size_t(v)];
-    if (view.buffer < 0 || size_t(view.buffer) >= model_.buffers.size() ||
-        view.byteOffset + view.byteLength > model_.buffers[size_t(view.buffer)].data.size())
-      throwInputError(at + ": buffer view " + std::to_string(v) + " lies outside its buffer");
+    const std::span<const unsigned char> bytes = viewBytes(model_, viewIndex.GetNumberAsInt(), at);
     draco::DecoderBuffer buffer;
-    buffer.Init(reinterpret_cast<const char*>(model_.buffers[size_t(view.buffer)].data.data() +
-                                              view.byteOffset),
-                view.byteLength);
+    buffer.Init(reinterpret_cast<const char*>(bytes.data()), bytes.size());
     draco::Decoder decoder;
     auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
     if (!decoded.ok()) throwInputError(at + ": " + decoded.status().error_msg_string());
@@ -474,22 +535,27 @@ class GltfTriangleStream final : public TriangleStream {
     s.coloured = d.coloured;
     s.texture = d.texture;
     for (int k = 0; k < 3; ++k) {
-      for (int c = 0; c < 3; ++c)
-        s.corner[size_t(k)][size_t(c)] =
-            d.factor[size_t(c)] *
-            (d.hasColours ? float(std::clamp(d.colours.get(vertex[k], c), 0.0, 1.0)) : 1.0f);
+      for (int c = 0; c < 3; ++c) {
+        const double value = d.hasColours ? d.colours.get(vertex[k], c) : 1.0;
+        if (!std::isfinite(value))  // std::clamp would pass a NaN on as the colour
+          throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
+                          ": COLOR_0 is NaN or infinite");
+        s.corner[size_t(k)][size_t(c)] = d.factor[size_t(c)] * float(std::clamp(value, 0.0, 1.0));
+      }
       if (d.texture >= 0) {
-        const double u = d.texCoords.get(vertex[k], 0), v = d.texCoords.get(vertex[k], 1);
+        const float u = float(d.texCoords.get(vertex[k], 0)),
+                    v = float(1 - d.texCoords.get(vertex[k], 1));  // glTF's v runs down the image
         if (!std::isfinite(u) || !std::isfinite(v))
           throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
                           ": texture coordinate is NaN or infinite");
-        s.uv[size_t(k)] = {float(u), float(1 - v)};  // glTF's v runs down the image
+        s.uv[size_t(k)] = {u, v};
       }
     }
     colours_.push_back(s);
   }
 
   tinygltf::Model model_;
+  std::vector<bool> visited_;  // per node
   bool colour_, skipBad_;
   bool anyColour_ = false;
   std::vector<Draw> draws_;

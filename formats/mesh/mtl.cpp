@@ -1,5 +1,6 @@
 #include "formats/mesh/mtl.h"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -27,8 +28,15 @@ int optionArity(std::string_view option) {
 
 }  // namespace
 
+int32_t MtlTextures::add(TextureRef texture) {
+  const auto [at, added] = index.try_emplace({texture.path, texture.wrapU, texture.wrapV},
+                                             int32_t(list.size()));
+  if (added) list.push_back(std::move(texture));
+  return at->second;
+}
+
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
-             std::vector<TextureRef>& textures) {
+             MtlTextures& textures) {
   MappedFile file(MeshSource{path, std::nullopt});
   text::LineReader lines(path, text::textStart(path, file.begin(), file.end()), file.end(),
                          /*joinContinuations=*/true);
@@ -94,8 +102,12 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     texture.path = std::filesystem::path(name).is_absolute() ? name : (folder / name).string();
     if (::access(texture.path.c_str(), R_OK) != 0)
       throwInputError(where + ": texture " + texture.path + ": " + std::strerror(errno));
-    current->texture = int32_t(textures.size());
-    textures.push_back(std::move(texture));
+    // The image reader would wait on a FIFO forever, or read a device without end.
+    struct stat info {};
+    if (::stat(texture.path.c_str(), &info) != 0 || !S_ISREG(info.st_mode))
+      throwInputError(where + ": texture " + texture.path + ": not a regular file" +
+                      (S_ISFIFO(info.st_mode) ? " (a FIFO)" : ""));
+    current->texture = textures.add(std::move(texture));
   }
 }
 

@@ -4,6 +4,7 @@
 // texture that Kd multiplies, with its -clamp option). Internal to formats/mesh.
 #include <map>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "formats/mesh/surface_colour.h"
@@ -15,11 +16,21 @@ struct MtlMaterial {
   int32_t texture = -1;  // into the textures appended by readMtl
 };
 
+// The textures the MTLs of one OBJ name: each image under each wrap mode
+// once, however many maps name it (a texture is read whole, and an MTL of a
+// million maps of one image must not read it a million times).
+struct MtlTextures {
+  std::vector<TextureRef> list;
+  std::map<std::tuple<std::string, WrapMode, WrapMode>, int32_t> index;
+  // The index of `texture` in `list`, added if it is new.
+  int32_t add(TextureRef texture);
+};
+
 // Reads the MTL at `path` into
-// `materials`, appending its textures to `textures`; a texture is resolved
-// against the MTL's folder and must be a readable file. Throws Error(Input)
-// naming the file and line.
+// `materials`, adding its textures to `textures`; a texture is resolved
+// against the MTL's folder and must be a readable regular file. Throws
+// Error(Input) naming the file and line.
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
-             std::vector<TextureRef>& textures);
+             MtlTextures& textures);
 
 }  // namespace svodag

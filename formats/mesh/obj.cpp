@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <string_view>
 
 #include "formats/mesh/indexed_mesh.h"
@@ -109,7 +110,7 @@ class ObjParser final : public IndexedMeshParser {
         "face " + std::to_string(faceIndex_) + ": corner " + text::quoteWord(corner, end);
     if (p >= end || *p != '/' || !(++p, text::parseInt(p, end, written)))
       fail(what + " has no texture coordinate, and its material '" + materialName_ +
-           "' has a texture (" + textures_[size_t(material_->texture)].place + ")");
+           "' has a texture (" + textures_.list[size_t(material_->texture)].place + ")");
     const int64_t count = int64_t(texCoords_.size());
     const int64_t index = written > 0 ? written - 1 : written < 0 ? count + written : -1;
     if (index < 0 || index >= count)
@@ -124,8 +125,9 @@ class ObjParser final : public IndexedMeshParser {
       double value = 0;
       p = text::skipBlanks(p, end);
       if (!text::parseDouble(p, end, value)) fail("vt: expected 2 numbers");
+      c = float(value);  // checked as a float: 1e39 is finite, its float not
       if (!std::isfinite(value)) fail("vt: texture coordinate is NaN or infinite");
-      c = float(value);
+      if (!std::isfinite(c)) fail("vt: texture coordinate is NaN or infinite as a float");
     }
     texCoords_.push_back(uv);
   }
@@ -148,7 +150,7 @@ class ObjParser final : public IndexedMeshParser {
              ": not a regular file; its materials are uncoloured");
         continue;
       }
-      readMtl(library, materials_, textures_);
+      if (librariesRead_.insert(library).second) readMtl(library, materials_, textures_);
     }
     material_ = nullptr;  // a library read again may have moved its materials
     if (auto found = materials_.find(materialName_); found != materials_.end())
@@ -168,13 +170,14 @@ class ObjParser final : public IndexedMeshParser {
  public:
   bool readsColour() const override { return colour_; }
   void polygonSurface(PolygonSurface& s) const override { s = surface_; }
-  std::vector<TextureRef> textures() const override { return textures_; }
+  std::vector<TextureRef> textures() const override { return textures_.list; }
 
  private:
   bool colour_;
   std::vector<std::array<float, 2>> texCoords_;
   std::map<std::string, MtlMaterial> materials_;
-  std::vector<TextureRef> textures_;
+  MtlTextures textures_;
+  std::set<std::string> librariesRead_;  // each once: an OBJ may name one a million times
   std::string materialName_;
   const MtlMaterial* material_ = nullptr;  // of the latest usemtl
   uint64_t unknownMaterials_ = 0;

@@ -22,6 +22,14 @@ uint8_t linearToSrgb8(float linear);
 // An 8-bit sRGB code decoded, from a table.
 float srgb8ToLinear(uint8_t code);
 
+// The largest image a mesh may use as a texture, for every reader of images.
+inline constexpr int64_t kMaxTextureSide = 65536;
+inline constexpr int64_t kMaxTextureTexels = int64_t{1} << 30;
+inline bool isTextureSize(int64_t width, int64_t height) {
+  return width > 0 && height > 0 && width <= kMaxTextureSide && height <= kMaxTextureSide &&
+         width * height <= kMaxTextureTexels;
+}
+
 // How texture coordinates outside [0, 1] are taken (MTL's -clamp, glTF's samplers).
 enum class WrapMode : uint8_t { Repeat, Clamp, Mirror };
 

@@ -1,0 +1,256 @@
+// The colour readers under hostile input (glTF, OBJ + MTL): counts and
+// offsets that overflow, node graphs that are no forest, values that are no
+// colour, images that are no files or too large. Each case an error naming
+// the file and the place, never a crash, a hang or a wrong read.
+#include <sys/stat.h>
+
+#include <cmath>
+#include <limits>
+
+#include "formats/mesh/mesh_test_support.h"
+
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#define STB_IMAGE_WRITE_STATIC
+#include <stb/stb_image_write.h>
+
+namespace svodag {
+
+using namespace test;
+
+namespace {
+
+ReadOptions withColour() {
+  ReadOptions options;
+  options.colour = true;
+  return options;
+}
+
+std::string floats(std::initializer_list<float> values) {
+  std::string s;
+  for (float v : values) s.append(reinterpret_cast<const char*>(&v), sizeof v);
+  return s;
+}
+
+// The triangle (0,0,0) (1,0,0) (0,1,0) as 36 bytes of floats.
+const std::string kTriangle = floats({0, 0, 0, 1, 0, 0, 0, 1, 0});
+
+std::string dataUri(const std::string& bytes) {
+  return "data:application/octet-stream;base64," + base64(bytes);
+}
+
+// A glTF of one buffer (`bytes`, as a data URI) and the given top-level members.
+std::string gltfOf(const std::string& bytes, const std::string& members) {
+  return R"({"asset":{"version":"2.0"},)" + members + R"(,"buffers":[{"byteLength":)" +
+         std::to_string(bytes.size()) + R"(,"uri":")" + dataUri(bytes) + R"("}]})";
+}
+
+// One mesh of one triangle at accessor 0 (bufferView 0, the first 36 bytes).
+const std::string kOneMesh =
+    R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+    R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])";
+
+std::string error(const std::string& name, const std::string& text) {
+  return streamError(writeFile(name, text), withColour());
+}
+
+}  // namespace
+
+TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
+  // 3 * 2^62 + 1 elements of 12 bytes: the byte count wraps to 12.
+  const std::string e = error(
+      "count.gltf",
+      gltfOf(
+          kTriangle,
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":4611686018427387905,"type":"VEC3"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])"));
+  EXPECT_NE(e.find("count.gltf: mesh 0 primitive 0 POSITION: accessor 0: 4611686018427387905 "
+                   "elements do not fit"),
+            std::string::npos)
+      << e;
+}
+
+TEST(GltfAttack, ABufferViewOffsetThatWrapsIsRefused) {
+  // The view's offset is 2^64 - 36: offset + length wraps to 0.
+  const std::string e = error(
+      "offset.gltf",
+      gltfOf(kTriangle,
+             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+             R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+  EXPECT_NE(e.find("offset.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find("buffer view 0"), std::string::npos) << e;
+  const std::string draco = error(
+      "draco-offset.gltf",
+      gltfOf(kTriangle,
+             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"extensions":)"
+             R"({"KHR_draco_mesh_compression":{"bufferView":0,"attributes":{"POSITION":0}}}}]}],)"
+             R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3"}],)"
+             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+  EXPECT_NE(draco.find("draco-offset.gltf: mesh 0 primitive 0: KHR_draco_mesh_compression: buffer "
+                       "view 0 lies outside its buffer"),
+            std::string::npos)
+      << draco;
+}
+
+TEST(GltfAttack, IndicesMustBeUnsignedIntegerScalars) {
+  // Float indices (NaN, -1): a conversion to an index that C++ leaves undefined.
+  const std::string bytes = kTriangle + floats({0, -1, std::nanf("")});
+  for (const std::string& accessor :
+       {std::string(R"({"bufferView":1,"componentType":5126,"count":3,"type":"SCALAR"})"),
+        std::string(R"({"bufferView":1,"componentType":5125,"count":1,"type":"VEC3"})"),
+        std::string(R"({"bufferView":1,"componentType":5122,"count":3,"type":"SCALAR"})")}) {
+    const std::string e = error(
+        "indices.gltf",
+        gltfOf(bytes,
+               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],)"
+               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)" +
+                   accessor +
+                   R"(],"bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                   R"({"buffer":0,"byteOffset":36,"byteLength":12}])"));
+    EXPECT_NE(e.find("indices.gltf: mesh 0 primitive 0 indices: accessor 1: indices must be "
+                     "SCALAR unsigned bytes, shorts or ints"),
+              std::string::npos)
+        << e;
+  }
+}
+
+TEST(GltfAttack, ANodeWithTwoParentsIsRefusedNotWalkedOncePerPath) {
+  // 20 nodes, each the two children of the one above: 2^20 paths to the last.
+  std::string nodes;
+  for (int n = 0; n < 20; ++n)
+    nodes += R"({"children":[)" + std::to_string(n + 1) + "," + std::to_string(n + 1) + "]},";
+  nodes += R"({"mesh":0})";
+  const std::string e =
+      error("diamond.gltf",
+            gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
+  EXPECT_EQ(e, tempPath("diamond.gltf") +
+                   ": node 20 has more than one parent or lies on a cycle (glTF nodes form a "
+                   "forest)");
+  // A cycle is the same fault, found at the first node met twice.
+  const std::string cycle = error(
+      "cycle.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],)"
+                                      R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" +
+                                          kOneMesh));
+  EXPECT_EQ(cycle, tempPath("cycle.gltf") +
+                       ": node 0 has more than one parent or lies on a cycle (glTF nodes form a "
+                       "forest)");
+}
+
+TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
+  // A child is drawn under its parent, not once more on its own.
+  const std::string path = writeFile(
+      "noscene.gltf",
+      gltfOf(kTriangle,
+             R"("nodes":[{"children":[1],"translation":[5,0,0]},{"mesh":0}],)" + kOneMesh));
+  const std::vector<Triangle> triangles = streamAll(path, withColour());
+  ASSERT_EQ(triangles.size(), 1u);
+  EXPECT_EQ(triangles[0].v[1], (Point3{6, 0, 0}));
+}
+
+TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
+  const std::string colours =
+      kTriangle + floats({1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1});  // vertex 1's green is NaN
+  const std::string e =
+      error("nan-colour.gltf",
+            gltfOf(colours,
+                   R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
+                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
+                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+  EXPECT_EQ(e, tempPath("nan-colour.gltf") +
+                   ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+}
+
+TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
+  // 70000 x 1 texels: stb_image would decode it; a texture has at most 65536 a side.
+  std::string png;
+  const std::vector<uint8_t> texels(70000 * 3, 128);
+  stbi_write_png_to_func(
+      [](void* context, void* data, int size) {
+        static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
+      },
+      &png, 70000, 1, 3, texels.data(), 70000 * 3);
+  const std::string bytes = kTriangle + floats({0, 0, 1, 0, 0, 1});
+  const std::string e = error(
+      "wide.gltf",
+      gltfOf(
+          bytes,
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":")" +
+              dataUri(png) +
+              R"("}],)"
+              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+              R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  EXPECT_NE(e.find("wide.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find("image 0"), std::string::npos) << e;
+  EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
+}
+
+TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {
+  const std::string fifo = tempPath("buffer.fifo");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string e = error(
+      "fifo.gltf", R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" +
+                       kOneMesh + R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() +
+                       R"(buffer.fifo"}]})");
+  EXPECT_NE(e.find("not a regular file"), std::string::npos) << e;
+  EXPECT_NE(e.find("buffer.fifo"), std::string::npos) << e;
+}
+
+TEST(ObjAttack, ATextureCoordinateBeyondFloatIsAnError) {
+  const std::string obj =
+      writeFile("far-vt.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 1e39\nf 1 2 3\n");
+  EXPECT_EQ(streamError(obj, withColour()),
+            obj + ":4: vt: texture coordinate is NaN or infinite as a float");
+}
+
+TEST(MtlAttack, AMapThatIsAFifoIsRefusedNotWaitedFor) {
+  const std::string fifo = tempPath("map.fifo");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string mtl = writeFile("fifo.mtl", "newmtl m\nmap_Kd " + tempPrefix() + "map.fifo\n");
+  const std::string obj = writeFile("fifo.obj", "mtllib " + tempPrefix() +
+                                                    "fifo.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 "
+                                                    "0\nusemtl m\nf 1/1 2/1 3/1\n");
+  EXPECT_EQ(streamError(obj, withColour()),
+            mtl + ":2: texture " + fifo + ": not a regular file (a FIFO)");
+}
+
+TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
+  // A million map_Kd lines of one image must not read it a million times.
+  const std::string image = writeFile("one.png", "not read by this test");
+  std::string mtl;
+  for (int m = 0; m < 1000; ++m)
+    mtl += "newmtl m" + std::to_string(m) + "\nmap_Kd " + tempPrefix() + "one.png\n";
+  mtl += "newmtl clamped\nmap_Kd -clamp on " + tempPrefix() + "one.png\n";
+  writeFile("many.mtl", mtl);
+  const std::string obj = writeFile(
+      "many.obj", "mtllib " + tempPrefix() +
+                      "many.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl m7\nf 1/1 2/1 3/1\n"
+                      "usemtl clamped\nf 1/1 2/1 3/1\n");
+  auto stream = openTriangleStream(obj, withColour());
+  std::vector<Triangle> part;
+  std::vector<SurfaceColour> colours;
+  while (stream->next(part, 64) > 0)
+    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  const std::vector<TextureRef> textures = stream->textures();
+  ASSERT_EQ(textures.size(), 2u);  // the image under Repeat, and under Clamp
+  EXPECT_EQ(textures[0].path, image);
+  EXPECT_EQ(textures[1].wrapU, WrapMode::Clamp);
+  ASSERT_EQ(colours.size(), 2u);
+  EXPECT_EQ(colours[0].texture, 0);
+  EXPECT_EQ(colours[1].texture, 1);
+}
+
+}  // namespace svodag
