@@ -120,8 +120,18 @@ TEST(GltfAttack, IndicesMustBeUnsignedIntegerScalars) {
   }
 }
 
-TEST(GltfAttack, ANodeWithTwoParentsIsRefusedNotWalkedOncePerPath) {
-  // 20 nodes, each the two children of the one above: 2^20 paths to the last.
+TEST(GltfAttack, NodesOfManyParentsAreInstancesCountedAndCyclesRefused) {
+  // A node of four parents (Draco's CubeScaledInstances): drawn under each.
+  const std::string shared =
+      writeFile("shared.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)"
+                                                 R"({"children":[1,2]},{"children":[3]},)"
+                                                 R"({"children":[3],"translation":[0,0,5]},)"
+                                                 R"({"mesh":0}],)" +
+                                                     kOneMesh));
+  const std::vector<Triangle> triangles = streamAll(shared, withColour());
+  ASSERT_EQ(triangles.size(), 2u);
+  EXPECT_EQ(triangles[1].v[0], (Point3{0, 0, 5}));
+  // 20 nodes, each the two children of the one above: 2^20 paths to the last, counted, refused.
   std::string nodes;
   for (int n = 0; n < 20; ++n)
     nodes += R"({"children":[)" + std::to_string(n + 1) + "," + std::to_string(n + 1) + "]},";
@@ -129,17 +139,21 @@ TEST(GltfAttack, ANodeWithTwoParentsIsRefusedNotWalkedOncePerPath) {
   const std::string e =
       error("diamond.gltf",
             gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
-  EXPECT_EQ(e, tempPath("diamond.gltf") +
-                   ": node 20 has more than one parent or lies on a cycle (glTF nodes form a "
-                   "forest)");
-  // A cycle is the same fault, found at the first node met twice.
+  EXPECT_NE(e.find("diamond.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find(": more than 1048576 node and primitive instances (nodes shared by several "
+                   "parents multiply)"),
+            std::string::npos)
+      << e;
   const std::string cycle = error(
       "cycle.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],)"
                                       R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" +
                                           kOneMesh));
-  EXPECT_EQ(cycle, tempPath("cycle.gltf") +
-                       ": node 0 has more than one parent or lies on a cycle (glTF nodes form a "
-                       "forest)");
+  EXPECT_EQ(cycle, tempPath("cycle.gltf") + ": node 0 lies on a cycle");
+  // Without scenes, nodes that are all someone's child are a cycle too.
+  const std::string rootless = error(
+      "rootless.gltf",
+      gltfOf(kTriangle, R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" + kOneMesh));
+  EXPECT_EQ(rootless, tempPath("rootless.gltf") + ": node 0 lies on a cycle");
 }
 
 TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {

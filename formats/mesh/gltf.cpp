@@ -244,6 +244,7 @@ class GltfTriangleStream final : public TriangleStream {
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
     visited_.assign(model_.nodes.size(), false);
+    onPath_.assign(model_.nodes.size(), false);
     if (model_.scenes.empty()) {
       // No scene: every root node (each child is drawn under its parent only).
       std::vector<bool> isChild(model_.nodes.size(), false);
@@ -252,7 +253,7 @@ class GltfTriangleStream final : public TriangleStream {
           if (child >= 0 && size_t(child) < isChild.size()) isChild[size_t(child)] = true;
       for (size_t n = 0; n < model_.nodes.size(); ++n)
         if (!isChild[n]) visit(int(n), identity(), 0);
-      // Nodes that are all someone's child lie on cycles.
+      // Nodes that are all someone's child lie on a cycle: an error.
       for (size_t n = 0; n < model_.nodes.size(); ++n)
         if (!visited_[n]) visit(int(n), identity(), 0);
     } else {
@@ -311,10 +312,14 @@ class GltfTriangleStream final : public TriangleStream {
   void visit(int index, const Matrix& parent, int depth) {
     if (index < 0 || size_t(index) >= model_.nodes.size())
       throwInputError(path() + ": node " + std::to_string(index) + " does not exist");
-    // Each node once: a node reached twice would be drawn once per path, 2^n times for n levels.
-    if (visited_[size_t(index)])
-      throwInputError(path() + ": node " + std::to_string(index) +
-                      " has more than one parent or lies on a cycle (glTF nodes form a forest)");
+    if (onPath_[size_t(index)])
+      throwInputError(path() + ": node " + std::to_string(index) + " lies on a cycle");
+    // A node of several parents (instancing, against the spec but written by exporters) is drawn
+    // once per path: n levels of two parents are 2^n paths, so the paths are counted.
+    if (++instances_ > kMaxInstances)
+      throwInputError(path() + ": node " + std::to_string(index) + ": more than " +
+                      std::to_string(kMaxInstances) +
+                      " node and primitive instances (nodes shared by several parents multiply)");
     visited_[size_t(index)] = true;
     if (depth > 64)
       throwInputError(path() + ": node " + std::to_string(index) +
@@ -329,10 +334,16 @@ class GltfTriangleStream final : public TriangleStream {
       for (size_t p = 0; p < mesh.primitives.size(); ++p)
         addDraw(mesh.primitives[p], m, node.mesh, int(p));
     }
+    onPath_[size_t(index)] = true;
     for (int child : node.children) visit(child, m, depth + 1);
+    onPath_[size_t(index)] = false;
   }
 
   void addDraw(const tinygltf::Primitive& primitive, const Matrix& m, int mesh, int index) {
+    if (++instances_ > kMaxInstances)
+      throwInputError(path() + ": mesh " + std::to_string(mesh) + ": more than " +
+                      std::to_string(kMaxInstances) +
+                      " node and primitive instances (nodes shared by several parents multiply)");
     Draw d;
     d.where = path() + ": mesh " + std::to_string(mesh) + " primitive " + std::to_string(index);
     d.matrix = m;
@@ -349,7 +360,13 @@ class GltfTriangleStream final : public TriangleStream {
     };
     if (const auto draco = primitive.extensions.find("KHR_draco_mesh_compression");
         draco != primitive.extensions.end()) {
-      decodeDraco(draco->second, d);
+      // Decoded once, however many nodes draw it.
+      auto& decoded = dracoOf_[{mesh, index}];
+      if (!decoded.first) {
+        decodeDraco(draco->second, d);
+        decoded = {d.decodedAttributes, d.decodedCorners};
+      }
+      useDraco(decoded.first, decoded.second, d);
       if (colour_) addColour(primitive, attribute, d);
       draws_.push_back(std::move(d));
       return;
@@ -426,6 +443,12 @@ class GltfTriangleStream final : public TriangleStream {
     for (uint32_t f = 0; f < mesh->num_faces(); ++f)
       for (int k = 0; k < 3; ++k)
         d.decodedCorners->push_back(mesh->face(draco::FaceIndex(f))[k].value());
+  }
+
+  void useDraco(std::shared_ptr<std::map<std::string, std::vector<float>>> attributes,
+                std::shared_ptr<std::vector<uint32_t>> corners, Draw& d) const {
+    d.decodedAttributes = std::move(attributes);
+    d.decodedCorners = std::move(corners);
     const std::vector<float>& positions = d.decodedAttributes->at("POSITION");
     d.positions = AccessorView(positions.data(), positions.size() / 3, 3);
     d.indices = AccessorView(d.decodedCorners->data(), d.decodedCorners->size());
@@ -555,7 +578,10 @@ class GltfTriangleStream final : public TriangleStream {
   }
 
   tinygltf::Model model_;
-  std::vector<bool> visited_;  // per node
+  static constexpr uint64_t kMaxInstances = uint64_t{1} << 20;
+  uint64_t instances_ = 0;     // nodes visited and primitives drawn, each once per path
+  std::vector<bool> visited_;  // per node: reached at least once
+  std::vector<bool> onPath_;   // per node: on the path being walked
   bool colour_, skipBad_;
   bool anyColour_ = false;
   std::vector<Draw> draws_;
@@ -566,6 +592,9 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;
+  std::map<std::pair<int, int>, std::pair<std::shared_ptr<std::map<std::string, std::vector<float>>>,
+                                          std::shared_ptr<std::vector<uint32_t>>>>
+      dracoOf_;  // by mesh and primitive
 };
 
 }  // namespace
