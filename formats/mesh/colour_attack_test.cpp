@@ -212,6 +212,27 @@ TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
   EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
 }
 
+TEST(GltfAttack, ATextureTransformIsRefusedNotIgnored) {
+  // KHR_texture_transform (Khronos' TextureTransformTest) moves the texture: ignored, every colour
+  // would be wrong.
+  const std::string e = error(
+      "transform.gltf",
+      gltfOf(
+          kTriangle + floats({0, 0, 1, 0, 0, 1}),
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0,)"
+          R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0]}}}}}],)"
+          R"("textures":[{"source":0}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+          R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  EXPECT_EQ(e, tempPath("transform.gltf") +
+                   ": mesh 0 primitive 0: material 0: baseColorTexture uses KHR_texture_transform, "
+                   "which is not supported");
+}
+
 TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {
   const std::string fifo = tempPath("buffer.fifo");
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);

@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <map>
 #include <span>
 
@@ -68,6 +69,50 @@ Point3 transform(const Matrix& m, const Point3& p) {
   for (int r = 0; r < 3; ++r)
     out[size_t(r)] =
         m[size_t(r)] * p[0] + m[size_t(4 + r)] * p[1] + m[size_t(8 + r)] * p[2] + m[size_t(12 + r)];
+  return out;
+}
+
+// tinygltf 2.8 refuses an indices accessor without a buffer view, which is what a
+// KHR_draco_mesh_compression primitive has (its corners are in the Draco data, which is what
+// is read): such a primitive's "indices" is dropped from the JSON before tinygltf reads it.
+std::string withoutDracoIndices(const std::string& text) {
+  nlohmann::json json = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (json.is_discarded() || !json.is_object() || !json.contains("meshes") ||
+      !json["meshes"].is_array())
+    return text;  // tinygltf says what is wrong
+  for (nlohmann::json& mesh : json["meshes"]) {
+    if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array())
+      continue;
+    for (nlohmann::json& primitive : mesh["primitives"])
+      if (primitive.is_object() && primitive.contains("extensions") &&
+          primitive["extensions"].is_object() &&
+          primitive["extensions"].contains("KHR_draco_mesh_compression"))
+        primitive.erase("indices");
+  }
+  return json.dump();
+}
+
+// A .glb with its JSON chunk replaced by edit(JSON); unchanged if it is no GLB (tinygltf says so).
+std::string withGlbJson(const std::string& glb, std::string (*edit)(const std::string&)) {
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    std::memcpy(&v, glb.data() + at, 4);
+    return v;
+  };
+  if (glb.size() < 20 || glb.compare(0, 4, "glTF") != 0 || u32(16) != 0x4E4F534A ||
+      u32(12) > glb.size() - 20)
+    return glb;
+  const size_t jsonLength = u32(12);
+  std::string json = edit(glb.substr(20, jsonLength));
+  json.resize((json.size() + 3) / 4 * 4, ' ');  // chunks are 4-byte aligned, JSON padded by blanks
+  std::string out = glb.substr(0, 12);
+  const uint32_t length = uint32_t(json.size()), type = 0x4E4F534A;
+  out.append(reinterpret_cast<const char*>(&length), 4);
+  out.append(reinterpret_cast<const char*>(&type), 4);
+  out += json;
+  out += glb.substr(20 + jsonLength);
+  const uint32_t total = uint32_t(out.size());
+  std::memcpy(out.data() + 8, &total, 4);
   return out;
 }
 
@@ -229,17 +274,22 @@ class GltfTriangleStream final : public TriangleStream {
     loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, nullptr});
     // --no-colour decodes no image.
     loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
-    bool ok;
+    std::string bytes;
+    std::string folder;  // what the file's URIs are relative to
     if (source.bytes) {
-      const auto* data = reinterpret_cast<const unsigned char*>(source.bytes->data());
-      ok = binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn, data,
-                                                unsigned(source.bytes->size()))
-                  : loader.LoadASCIIFromString(&model_, &err, &warn, source.bytes->data(),
-                                               unsigned(source.bytes->size()), "");
+      bytes = *source.bytes;
     } else {
-      ok = binary ? loader.LoadBinaryFromFile(&model_, &err, &warn, source.path)
-                  : loader.LoadASCIIFromFile(&model_, &err, &warn, source.path);
+      readFileInChunks(source.path, [&](const char* data, size_t n) { bytes.append(data, n); });
+      folder = std::filesystem::path(source.path).parent_path().string();
     }
+    if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
+      bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
+    const bool ok =
+        binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn,
+                                             reinterpret_cast<const unsigned char*>(bytes.data()),
+                                             unsigned(bytes.size()), folder)
+               : loader.LoadASCIIFromString(&model_, &err, &warn, bytes.data(),
+                                            unsigned(bytes.size()), folder);
     if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
@@ -475,6 +525,10 @@ class GltfTriangleStream final : public TriangleStream {
         d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
       d.coloured = true;
       if (pbr.baseColorTexture.index >= 0) {
+        // Its offset, rotation and scale would move the colours: refused, not ignored (as MTL -o).
+        if (pbr.baseColorTexture.extensions.count("KHR_texture_transform"))
+          throwInputError(d.where + ": material " + std::to_string(primitive.material) +
+                          ": baseColorTexture uses KHR_texture_transform, which is not supported");
         const std::string set = "TEXCOORD_" + std::to_string(pbr.baseColorTexture.texCoord);
         if (!viewOf(attribute, d, set, d.texCoords))
           throwInputError(d.where + ": its material has a texture but no " + set);

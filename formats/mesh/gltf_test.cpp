@@ -158,6 +158,32 @@ TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
   for (int k = 0; k < 3; ++k)
     if (triangles[0].v[size_t(k)] == Point3{0, 0, 0})
       EXPECT_EQ(colours[0].corner[size_t(k)], (LinearRgb{1, 0, 0}));
+  // What Draco's encoder writes (its Box_Draco.glb): an indices accessor without a buffer view,
+  // which tinygltf 2.8 refuses alone.
+  std::string indexed = gltf;
+  const std::string attributes = R"("COLOR_0":1},"extensions")";
+  indexed.replace(indexed.find(attributes), attributes.size(),
+                  R"("COLOR_0":1},"indices":2,"extensions")");
+  const std::string lastAccessor = R"("type":"VEC3"}])";
+  indexed.replace(indexed.find(lastAccessor), lastAccessor.size(),
+                  R"("type":"VEC3"},{"componentType":5125,"count":3,"type":"SCALAR"}])");
+  const std::string indexedPath = writeFile("dci.gltf", indexed);
+  EXPECT_EQ(streamError(indexedPath), "");
+  triangles.clear();
+  EXPECT_EQ(coloursOf(indexedPath, &triangles), colours);
+  EXPECT_EQ(canonical(triangles), canonical({Triangle{{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}}));
+  // The same as a .glb of one JSON chunk (the JSON is rewritten inside its chunk).
+  std::string json = indexed;
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string glb = "glTF";
+  put(glb, uint32_t(2));
+  put(glb, uint32_t(20 + json.size()));
+  put(glb, uint32_t(json.size()));
+  put(glb, uint32_t(0x4E4F534A));  // "JSON"
+  glb += json;
+  triangles.clear();
+  EXPECT_EQ(coloursOf(writeFile("dci.glb", glb), &triangles), colours);
+  EXPECT_EQ(triangles.size(), 1u);
 }
 
 }  // namespace svodag
