@@ -256,6 +256,18 @@ TEST(PlyReader, LoneCrLineEndsRead) {
   ASSERT_EQ(triangles.size(), 1u);
   EXPECT_EQ(triangles[0].v[1], (Point3{1, 0, 0}));
   EXPECT_GT(triangles[0].v[0][0], 0);  // the '\n' byte was the vertex's, not the header's
+  // A binary body with NUL bytes before its first '\n' (Rhinoceros 6's Box.ply in Draco's
+  // testdata): the header ends at "end_header\r", the NULs are the body's, not a header's.
+  Bytes zeros;
+  for (float c : {0.f, 0.f, 0.f, 1.f, 0.f, 0.f, 0.f, 1.f, 0.f}) zeros.put<float>(c);
+  zeros.put<uint8_t>(3).put<int32_t>(0).put<int32_t>(1).put<int32_t>(2);
+  const std::string nul = writeFile("rhino-zeros.ply", header + zeros.str());
+  EXPECT_EQ(flat(streamAll(nul)), flat(std::vector<Triangle>{{{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}}));
+  // A NUL within a header of lone-CR lines is still binary data where text belongs.
+  std::string badHeader = header;
+  badHeader.insert(badHeader.find("element face"), std::string("\0", 1));
+  EXPECT_NE(streamError(writeFile("rhino-nul.ply", badHeader + zeros.str())).find("a NUL byte"),
+            std::string::npos);
   // CRLF headers, binary bodies that begin with '\n' included, read as before.
   const std::string crlf =
       withLineEnds(triangleOnlyPlyHeader("binary_little_endian", 3, 1), "\r\n");

@@ -89,16 +89,21 @@ const char* LineReader::findNewline() const {
     const size_t n = std::min(kChunk, static_cast<size_t>(end_ - chunk));
     const auto* newline = static_cast<const char*>(std::memchr(chunk, '\n', n));
     const size_t upTo = newline ? static_cast<size_t>(newline - chunk) : n;
-    if (const auto* nul = static_cast<const char*>(std::memchr(chunk, '\0', upTo))) {
-      uint64_t line = nextLineNumber_;  // counted on only now, for the message
-      for (const char* c = p_; c < nul; ++c)
-        line += *c == '\n' || (*c == '\r' && c + 1 < end_ && c[1] != '\n');
-      throw Error(ErrorKind::Input,
-                  path_ + ":" + std::to_string(line) + ": a NUL byte: binary data, not text");
-    }
+    const auto* nul = static_cast<const char*>(std::memchr(chunk, '\0', upTo));
+    // A NUL after a lone CR lies past the current line (a PLY header of lone-CR lines is followed
+    // by a binary body): next() checks each line it gives.
+    if (nul && !std::memchr(p_, '\r', static_cast<size_t>(nul - p_))) throwNul(nul);
     if (newline) return newline;
   }
   return end_;
+}
+
+void LineReader::throwNul(const char* nul) const {
+  uint64_t line = nextLineNumber_;  // counted on only now, for the message
+  for (const char* c = p_; c < nul; ++c)
+    line += *c == '\n' || (*c == '\r' && c + 1 < end_ && c[1] != '\n');
+  throw Error(ErrorKind::Input,
+              path_ + ":" + std::to_string(line) + ": a NUL byte: binary data, not text");
 }
 
 bool LineReader::next(std::string_view& line) {
@@ -114,6 +119,10 @@ bool LineReader::next(std::string_view& line) {
       if (cr + 1 != newline_) next = cr + 1;  // a lone CR ends the line; "\r\n" ends at the '\n'
       stop = cr;
     }
+    // Past a lone CR, findNewline left the line's NULs to here.
+    if (const auto* nul =
+            static_cast<const char*>(std::memchr(p_, '\0', static_cast<size_t>(stop - p_))))
+      throwNul(nul);
     ++nextLineNumber_;
     const bool continues = join_ && stop > p_ && stop[-1] == '\\' && next < end_;
     if (!continues && joined_.empty()) {

@@ -69,6 +69,7 @@ class LineReader {
 
  private:
   const char* findNewline() const;
+  [[noreturn]] void throwNul(const char* nul) const;
 
   std::string path_;
   const char* p_;
