@@ -6,6 +6,7 @@
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -42,8 +43,16 @@ extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* imag
   if (!rgb) return fail(error, errorSize, "out of memory for the texels");
   // Grey (and grey with alpha) is the same value in R, G and B; alpha is not used.
   for (size_t t = 0; t < texels; ++t)
-    for (size_t k = 0; k < 3; ++k)
-      rgb[t * 3 + k] = std::clamp(all[t * size_t(channels) + (channels >= 3 ? k : 0)], 0.0f, 1.0f);
+    for (size_t k = 0; k < 3; ++k) {
+      const float value = all[t * size_t(channels) + (channels >= 3 ? k : 0)];
+      if (!std::isfinite(value)) {  // std::clamp would pass a NaN on as the colour
+        std::free(rgb);
+        return fail(error, errorSize,
+                    "texel (" + std::to_string(t % size_t(spec.width)) + ", " +
+                        std::to_string(t / size_t(spec.width)) + ") is NaN or infinite");
+      }
+      rgb[t * 3 + k] = std::clamp(value, 0.0f, 1.0f);
+    }
   image->width = spec.width;
   image->height = spec.height;
   image->encodedSrgb = spec.format.is_floating_point() ? 0 : 1;

@@ -33,6 +33,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/octree_colours_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/texture_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
