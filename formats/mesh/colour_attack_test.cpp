@@ -251,6 +251,21 @@ TEST(ObjAttack, ATextureCoordinateBeyondFloatIsAnError) {
             obj + ":4: vt: texture coordinate is NaN or infinite as a float");
 }
 
+TEST(ObjAttack, VertexColoursThatAreNotReadAreSaidOnce) {
+  // trimesh's nancolor.obj, MeshLab's exports: "v x y z r g b".
+  const std::string obj =
+      writeFile("vc.obj", "v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nv 0 0 1 1\nf 1 2 3\n");
+  auto stream = openTriangleStream(obj, withColour());
+  std::vector<Triangle> part;
+  while (stream->next(part, 64) > 0) {
+  }
+  EXPECT_EQ(
+      stream->warnings(),
+      std::vector<std::string>{
+          obj + ":1: vertex colours (v x y z r g b) are not read; the vertices are uncoloured"});
+  EXPECT_TRUE(streamWarnings(obj).empty());  // without colour, nothing to say
+}
+
 TEST(MtlAttack, AMapThatIsAFifoIsRefusedNotWaitedFor) {
   const std::string fifo = tempPath("map.fifo");
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);

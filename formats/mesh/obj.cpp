@@ -80,6 +80,20 @@ class ObjParser final : public IndexedMeshParser {
       p = text::skipBlanks(p, end);
       if (!text::parseDouble(p, end, c)) fail("expected 3 numbers");
     }
+    // "v x y z r g b" (MeshLab, Open3D, trimesh): colours this reader does not take, said once
+    // rather than dropped in silence ("v x y z w" has 4 numbers).
+    if (colour_ && !vertexColoursWarned_) {
+      int more = 0;
+      for (double value = 0; more < 3; ++more) {
+        p = text::skipBlanks(p, end);
+        if (!text::parseDouble(p, end, value)) break;
+      }
+      if (more == 3) {
+        vertexColoursWarned_ = true;
+        warn(where() +
+             ": vertex colours (v x y z r g b) are not read; the vertices are uncoloured");
+      }
+    }
   }
 
   void readFace(const char* p, const char* end, std::vector<int64_t>& polygon) {
@@ -188,6 +202,7 @@ class ObjParser final : public IndexedMeshParser {
   text::LineReader lines_;
   uint64_t vertexIndex_ = 0, faceIndex_ = 0;  // of the next one
   bool lastWasFace_ = false;
+  bool vertexColoursWarned_ = false;
 };
 
 }  // namespace
