@@ -156,6 +156,33 @@ TEST(GltfAttack, NodesOfManyParentsAreInstancesCountedAndCyclesRefused) {
   EXPECT_EQ(rootless, tempPath("rootless.gltf") + ": node 0 lies on a cycle");
 }
 
+TEST(GltfAttack, JsonNestedTooDeepIsRefusedBeforeItOverflowsTheStack) {
+  // 200 000 nested arrays in extras: tinygltf's recursion overflowed the stack (a crash, colour
+  // or not).
+  const std::string deep = std::string(200000, '[') + std::string(200000, ']');
+  const std::string path =
+      writeFile("deep.gltf",
+                R"({"asset":{"version":"2.0","extras":{"brackets":"[[[[[[[[","v":)" + deep + "}}}");
+  const std::string e = streamError(path);
+  EXPECT_EQ(e, path + ": JSON byte 123: nested deeper than 64 arrays and objects");
+  // 64 deep, strings with brackets and escaped quotes, reads.
+  const std::string ok = std::string(61, '[') + R"("\"[[[[")" + std::string(61, ']');
+  EXPECT_EQ(streamError(writeFile("ok.gltf", gltfOf(kTriangle, R"("extras":)" + ok + "," +
+                                                                   R"("scenes":[{"nodes":[0]}],)"
+                                                                   R"("nodes":[{"mesh":0}],)" +
+                                                                   kOneMesh))),
+            "");
+  // The same in a .glb's JSON chunk.
+  std::string json = R"({"asset":{"version":"2.0","extras":)" + deep + "}}";
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string glb = "glTF";
+  for (uint32_t word : {2u, uint32_t(20 + json.size()), uint32_t(json.size()), 0x4E4F534Au})
+    glb.append(reinterpret_cast<const char*>(&word), 4);
+  const std::string glbPath = writeFile("deep.glb", glb + json);
+  EXPECT_EQ(streamError(glbPath),
+            glbPath + ": JSON chunk byte 97: nested deeper than 64 arrays and objects");
+}
+
 TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
   // A child is drawn under its parent, not once more on its own.
   const std::string path = writeFile(

@@ -72,6 +72,43 @@ Point3 transform(const Matrix& m, const Point3& p) {
   return out;
 }
 
+// tinygltf reads a JSON value (extras, extensions) by recursion: 200 000 nested arrays in a
+// 400 KB file overflowed the stack. The nesting is checked on the text first.
+constexpr int kMaxJsonDepth = 64;
+
+// The byte at which `json` nests deeper than kMaxJsonDepth arrays and objects, or npos. The
+// brackets in strings are text.
+size_t tooDeepAt(std::string_view json) {
+  int depth = 0;
+  bool inString = false;
+  for (size_t i = 0; i < json.size(); ++i) {
+    const char c = json[i];
+    if (inString) {
+      if (c == '\\')
+        ++i;
+      else if (c == '"')
+        inString = false;
+    } else if (c == '"') {
+      inString = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth) return i;
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return std::string_view::npos;
+}
+
+// The JSON chunk of a .glb, empty if it is no GLB (tinygltf says so).
+std::string_view glbJson(std::string_view glb) {
+  uint32_t type = 0, length = 0;
+  if (glb.size() < 20 || glb.substr(0, 4) != "glTF") return {};
+  std::memcpy(&length, glb.data() + 12, 4);
+  std::memcpy(&type, glb.data() + 16, 4);
+  if (type != 0x4E4F534A || length > glb.size() - 20) return {};
+  return glb.substr(20, length);
+}
+
 // tinygltf 2.8 refuses an indices accessor without a buffer view, which is what a
 // KHR_draco_mesh_compression primitive has (its corners are in the Draco data, which is what
 // is read): such a primitive's "indices" is dropped from the JSON before tinygltf reads it.
@@ -94,16 +131,10 @@ std::string withoutDracoIndices(const std::string& text) {
 
 // A .glb with its JSON chunk replaced by edit(JSON); unchanged if it is no GLB (tinygltf says so).
 std::string withGlbJson(const std::string& glb, std::string (*edit)(const std::string&)) {
-  auto u32 = [&](size_t at) {
-    uint32_t v = 0;
-    std::memcpy(&v, glb.data() + at, 4);
-    return v;
-  };
-  if (glb.size() < 20 || glb.compare(0, 4, "glTF") != 0 || u32(16) != 0x4E4F534A ||
-      u32(12) > glb.size() - 20)
-    return glb;
-  const size_t jsonLength = u32(12);
-  std::string json = edit(glb.substr(20, jsonLength));
+  const std::string_view chunk = glbJson(glb);
+  if (chunk.empty()) return glb;
+  const size_t jsonLength = chunk.size();
+  std::string json = edit(std::string(chunk));
   json.resize((json.size() + 3) / 4 * 4, ' ');  // chunks are 4-byte aligned, JSON padded by blanks
   std::string out = glb.substr(0, 12);
   const uint32_t length = uint32_t(json.size()), type = 0x4E4F534A;
@@ -282,6 +313,11 @@ class GltfTriangleStream final : public TriangleStream {
       readFileInChunks(source.path, [&](const char* data, size_t n) { bytes.append(data, n); });
       folder = std::filesystem::path(source.path).parent_path().string();
     }
+    const std::string_view json = binary ? glbJson(bytes) : std::string_view(bytes);
+    if (const size_t at = tooDeepAt(json); at != std::string_view::npos)
+      throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " +
+                      std::to_string(at) + ": nested deeper than " +
+                      std::to_string(kMaxJsonDepth) + " arrays and objects");
     if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
       bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
     const bool ok =
