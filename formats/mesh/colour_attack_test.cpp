@@ -183,6 +183,62 @@ TEST(GltfAttack, JsonNestedTooDeepIsRefusedBeforeItOverflowsTheStack) {
             glbPath + ": JSON chunk byte 97: nested deeper than 64 arrays and objects");
 }
 
+namespace {
+
+// kTriangle's positions under a sparse accessor that moves vertex `index` to (0, 0, 7);
+// `accessor` adds to (or overrides) its members, `base` false drops its buffer view (zeros).
+std::string sparseGltf(const std::string& index, const std::string& accessor, bool base = true) {
+  const std::string bytes = kTriangle + std::string("\2\0\0\0", 4) + floats({0, 0, 7});
+  return gltfOf(bytes, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                       R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                       R"("accessors":[{)" +
+                           std::string(base ? R"("bufferView":0,)" : "") +
+                           R"("componentType":5126,"count":3,"type":"VEC3",)" + accessor +
+                           R"("sparse":{"count":1,"indices":{"bufferView":1,"componentType":)" +
+                           index +
+                           R"(},"values":{"bufferView":2}}}],)"
+                           R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                           R"({"buffer":0,"byteOffset":36,"byteLength":4},)"
+                           R"({"buffer":0,"byteOffset":40,"byteLength":12}])");
+}
+
+}  // namespace
+
+TEST(GltfAttack, SparseAccessorsAreReadAndTheirIndicesChecked) {
+  // Khronos' SimpleSparseAccessor: a base, some elements replaced.
+  const std::vector<Triangle> moved =
+      streamAll(writeFile("sparse.gltf", sparseGltf("5125", "")), withColour());
+  ASSERT_EQ(moved.size(), 1u);
+  EXPECT_EQ(moved[0].v[0], (Point3{0, 0, 0}));
+  EXPECT_EQ(moved[0].v[2], (Point3{0, 0, 7}));
+  // Without a buffer view the base is zeros.
+  const std::vector<Triangle> zeros =
+      streamAll(writeFile("sparse-zeros.gltf", sparseGltf("5125", "", false)), withColour());
+  ASSERT_EQ(zeros.size(), 1u);
+  EXPECT_EQ(zeros[0].v[1], (Point3{0, 0, 0}));
+  EXPECT_EQ(zeros[0].v[2], (Point3{0, 0, 7}));
+  // An index past the elements (2 of 2), a float index type, a count of more values than are
+  // decoded (a few bytes would declare gigabytes of zeros).
+  const std::string where = ": mesh 0 primitive 0 POSITION: accessor 0";
+  // The accessor's own "count":3 made 2.
+  std::string past = sparseGltf("5125", "");
+  past.replace(past.find(R"("count":3,)"), 10, R"("count":2,)");
+  std::string path = writeFile("sparse-past.gltf", past);
+  EXPECT_NE(streamError(path, withColour()).find(": sparse index 0 is 2, past its 2 elements"),
+            std::string::npos)
+      << streamError(path, withColour());
+  path = writeFile("sparse-float.gltf", sparseGltf("5126", ""));
+  EXPECT_EQ(streamError(path, withColour()),
+            path + where + ": sparse indices must be unsigned bytes, shorts or ints");
+  std::string huge = sparseGltf("5125", "", false);
+  huge.replace(huge.find(R"("count":3,)"), 10, R"("count":100000000,)");
+  path = writeFile("sparse-huge.gltf", huge);
+  EXPECT_EQ(streamError(path, withColour()),
+            path + where +
+                ": a sparse accessor of 100000000 elements (at most 67108864 values "
+                "are decoded)");
+}
+
 TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
   // A child is drawn under its parent, not once more on its own.
   const std::string path = writeFile(

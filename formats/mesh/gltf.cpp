@@ -177,27 +177,55 @@ class AccessorView {
       throwInputError(where + ": no accessor " + std::to_string(index));
     const tinygltf::Accessor& a = model.accessors[size_t(index)];
     const std::string at = where + ": accessor " + std::to_string(index);
-    if (a.sparse.isSparse) throwInputError(at + ": sparse accessors are not supported");
-    const std::span<const unsigned char> bytes = viewBytes(model, a.bufferView, at);
-    const tinygltf::BufferView& view = model.bufferViews[size_t(a.bufferView)];
     components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
-    const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(a.componentType));
-    if (components_ <= 0 || componentBytes <= 0)
-      throwInputError(at + ": unknown type or component type");
     type_ = a.componentType;
     normalized_ = a.normalized;
     count_ = a.count;
-    const size_t element = size_t(components_) * size_t(componentBytes);
-    stride_ = view.byteStride ? view.byteStride : element;
-    // The last element's end, a.byteOffset + stride * (count - 1) + element, within the view.
-    const uint64_t room = a.byteOffset > bytes.size() ? 0 : bytes.size() - a.byteOffset;
-    const bool fits =
-        count_ == 0 || (element <= room && (count_ - 1) <= (room - element) / stride_);
-    if (a.byteOffset > bytes.size() || !fits || stride_ < element)
-      throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
-                      std::to_string(a.bufferView) + " of " + std::to_string(view.byteLength) +
-                      " bytes");
-    data_ = bytes.data() + a.byteOffset;
+    if (components_ <= 0 || tinygltf::GetComponentSizeInBytes(uint32_t(type_)) <= 0)
+      throwInputError(at + ": unknown type or component type");
+    if (!a.sparse.isSparse) {
+      bind(model, a.bufferView, a.byteOffset, at);
+      return;
+    }
+    // Sparse: the base (zeros without a buffer view) with its replaced elements, held decoded.
+    if (count_ > kMaxSparseValues / size_t(std::max(components_, 1)))
+      throwInputError(at + ": a sparse accessor of " + std::to_string(count_) +
+                      " elements (at most " + std::to_string(kMaxSparseValues) +
+                      " values are decoded)");
+    if (a.bufferView >= 0) bind(model, a.bufferView, a.byteOffset, at);
+    auto decoded = std::make_shared<std::vector<double>>(count_ * size_t(components_), 0.0);
+    for (size_t i = 0; a.bufferView >= 0 && i < count_; ++i)
+      for (int c = 0; c < components_; ++c)
+        (*decoded)[i * size_t(components_) + size_t(c)] = get(i, c);
+    const auto& sparse = a.sparse;
+    if (sparse.count < 0 || sparse.indices.byteOffset < 0 || sparse.values.byteOffset < 0)
+      throwInputError(at + ": a negative sparse count or offset");
+    const int indexType = sparse.indices.componentType;
+    if (indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+      throwInputError(at + ": sparse indices must be unsigned bytes, shorts or ints");
+    AccessorView indices, values;
+    indices.components_ = 1, indices.type_ = indexType, indices.count_ = size_t(sparse.count);
+    indices.bind(model, sparse.indices.bufferView, uint64_t(sparse.indices.byteOffset),
+                 at + " sparse indices");
+    values.components_ = components_, values.type_ = type_, values.normalized_ = normalized_;
+    values.count_ = size_t(sparse.count);
+    values.bind(model, sparse.values.bufferView, uint64_t(sparse.values.byteOffset),
+                at + " sparse values");
+    for (size_t k = 0; k < size_t(sparse.count); ++k) {
+      const uint64_t element = uint64_t(indices.get(k, 0));
+      if (element >= count_)
+        throwInputError(at + ": sparse index " + std::to_string(k) + " is " +
+                        std::to_string(element) + ", past its " + std::to_string(count_) +
+                        " elements");
+      for (int c = 0; c < components_; ++c)
+        (*decoded)[element * size_t(components_) + size_t(c)] = values.get(k, c);
+    }
+    data_ = reinterpret_cast<const unsigned char*>(decoded->data());
+    stride_ = sizeof(double) * size_t(components_);
+    type_ = kDecodedDouble, normalized_ = false;
+    decoded_ = std::move(decoded);
   }
 
   // Values decoded elsewhere (a Draco primitive's), `components` floats or one u32 each.
@@ -236,16 +264,42 @@ class AccessorView {
         return normalized_ ? std::max(load(int16_t{}) / 32767.0, -1.0) : load(int16_t{});
       case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
         return load(uint32_t{});
-      default:
+      default:  // kDecodedDouble
         return load(double{});
     }
   }
 
  private:
+  static constexpr int kDecodedDouble = 0;  // no glTF component type: doubles decoded here
+  static constexpr size_t kMaxSparseValues = size_t{1} << 26;
+
+  // Views `count_` elements of `type_` x `components_` at `byteOffset` in buffer view `viewIndex`,
+  // checked to fit without overflow.
+  void bind(const tinygltf::Model& model, int viewIndex, uint64_t byteOffset,
+            const std::string& at) {
+    const std::span<const unsigned char> bytes = viewBytes(model, viewIndex, at);
+    const tinygltf::BufferView& view = model.bufferViews[size_t(viewIndex)];
+    const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(type_));
+    if (components_ <= 0 || componentBytes <= 0)
+      throwInputError(at + ": unknown type or component type");
+    const size_t element = size_t(components_) * size_t(componentBytes);
+    stride_ = view.byteStride ? view.byteStride : element;
+    // The last element's end, byteOffset + stride * (count - 1) + element, within the view.
+    const uint64_t room = byteOffset > bytes.size() ? 0 : bytes.size() - byteOffset;
+    const bool fits =
+        count_ == 0 || (element <= room && (count_ - 1) <= (room - element) / stride_);
+    if (byteOffset > bytes.size() || !fits || stride_ < element)
+      throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
+                      std::to_string(viewIndex) + " of " + std::to_string(view.byteLength) +
+                      " bytes");
+    data_ = bytes.data() + byteOffset;
+  }
+
   const unsigned char* data_ = nullptr;
   size_t stride_ = 0, count_ = 0;
   int components_ = 0, type_ = 0;
   bool normalized_ = false;
+  std::shared_ptr<const std::vector<double>> decoded_;  // a sparse accessor's elements
 };
 
 // One primitive of one node: its triangles in order.
