@@ -295,25 +295,44 @@ TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
   EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
 }
 
-TEST(GltfAttack, ATextureTransformIsRefusedNotIgnored) {
-  // KHR_texture_transform (Khronos' TextureTransformTest) moves the texture: ignored, every colour
-  // would be wrong.
-  const std::string e = error(
+TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
+  // KHR_texture_transform (Khronos' TextureTransformTest, SheenCloth): ignored, every colour
+  // would be wrong. Offset (0.5, 0), rotation pi/2, scale (2, 1), on TEXCOORD_1 by the extension.
+  std::string png;
+  const uint8_t texels[3] = {255, 0, 0};
+  stbi_write_png_to_func(
+      [](void* context, void* data, int size) {
+        static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
+      },
+      &png, 1, 1, 3, texels, 3);
+  const std::string path = writeFile(
       "transform.gltf",
       gltfOf(
-          kTriangle + floats({0, 0, 1, 0, 0, 1}),
+          kTriangle + floats({9, 9, 9, 9, 9, 9}) + floats({0, 0, 1, 0, 0, 1}),
           R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1,"TEXCOORD_1":2},"material":0}]}],)"
           R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0,)"
-          R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0]}}}}}],)"
-          R"("textures":[{"source":0}],)"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
-          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-          R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
-  EXPECT_EQ(e, tempPath("transform.gltf") +
-                   ": mesh 0 primitive 0: material 0: baseColorTexture uses KHR_texture_transform, "
-                   "which is not supported");
+          R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0],"rotation":1.5707963267948966,"scale":[2,1],"texCoord":1}}}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":")" +
+              dataUri(png) +
+              R"("}],)"
+              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"},)"
+              R"({"bufferView":2,"componentType":5126,"count":3,"type":"VEC2"}],)"
+              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+              R"({"buffer":0,"byteOffset":36,"byteLength":24},)"
+              R"({"buffer":0,"byteOffset":60,"byteLength":24}])"));
+  auto stream = openTriangleStream(path, withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 8), 1u);
+  const SurfaceColour& s = stream->colours()->at(0);
+  // (u, v) -> (2u cos r + v sin r + 0.5, -2u sin r + v cos r), then v flipped: (0, 0) -> (0.5,
+  // 1), (1, 0) -> (0.5, 3), (0, 1) -> (1.5, 1).
+  const std::array<std::array<float, 2>, 3> expected = {{{0.5f, 1}, {0.5f, 3}, {1.5f, 1}}};
+  for (int k = 0; k < 3; ++k)
+    for (int a = 0; a < 2; ++a)
+      EXPECT_NEAR(s.uv[size_t(k)][size_t(a)], expected[size_t(k)][size_t(a)], 1e-6)
+          << "corner " << k << " axis " << a;
 }
 
 TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {

@@ -311,6 +311,7 @@ struct Draw {
   bool indexed = false, hasColours = false, coloured = false;
   LinearRgb factor{1, 1, 1};
   int32_t texture = -1;
+  std::array<double, 6> uvTransform{1, 0, 0, 0, 1, 0};  // u' = m0 u + m1 v + m2, v' = m3 u + ...
   // A Draco primitive's attributes and corners, decoded, which the views above view.
   std::shared_ptr<std::map<std::string, std::vector<float>>> decodedAttributes;
   std::shared_ptr<std::vector<uint32_t>> decodedCorners;
@@ -615,11 +616,11 @@ class GltfTriangleStream final : public TriangleStream {
         d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
       d.coloured = true;
       if (pbr.baseColorTexture.index >= 0) {
-        // Its offset, rotation and scale would move the colours: refused, not ignored (as MTL -o).
-        if (pbr.baseColorTexture.extensions.count("KHR_texture_transform"))
-          throwInputError(d.where + ": material " + std::to_string(primitive.material) +
-                          ": baseColorTexture uses KHR_texture_transform, which is not supported");
-        const std::string set = "TEXCOORD_" + std::to_string(pbr.baseColorTexture.texCoord);
+        int texCoord = pbr.baseColorTexture.texCoord;
+        if (const auto found = pbr.baseColorTexture.extensions.find("KHR_texture_transform");
+            found != pbr.baseColorTexture.extensions.end())
+          readTextureTransform(found->second, d, texCoord);
+        const std::string set = "TEXCOORD_" + std::to_string(texCoord);
         if (!viewOf(attribute, d, set, d.texCoords))
           throwInputError(d.where + ": its material has a texture but no " + set);
         if (d.texCoords.components() != 2 || d.texCoords.count() != d.positions.count())
@@ -628,6 +629,28 @@ class GltfTriangleStream final : public TriangleStream {
       }
     }
     anyColour_ |= d.coloured;
+  }
+
+  // KHR_texture_transform: uv' = T * R * S * uv, and its texCoord. R turns counter-clockwise in
+  // glTF's v-down space: the matrix Khronos' TextureTransformTest and Blender's and Babylon's
+  // readers agree on, not the README's listing (glTF issue 1563).
+  void readTextureTransform(const tinygltf::Value& ext, Draw& d, int& texCoord) const {
+    const std::string at = d.where + ": KHR_texture_transform";
+    auto number = [&](const tinygltf::Value& v, double otherwise) {
+      if (!v.IsNumber() && !v.IsInt()) return otherwise;
+      const double x = v.GetNumberAsDouble();
+      if (!std::isfinite(x)) throwInputError(at + ": a value is NaN or infinite");
+      return x;
+    };
+    const tinygltf::Value &offset = ext.Get("offset"), &scale = ext.Get("scale");
+    const double ox = offset.IsArray() ? number(offset.Get(0), 0) : 0,
+                 oy = offset.IsArray() ? number(offset.Get(1), 0) : 0,
+                 sx = scale.IsArray() ? number(scale.Get(0), 1) : 1,
+                 sy = scale.IsArray() ? number(scale.Get(1), 1) : 1,
+                 r = number(ext.Get("rotation"), 0);
+    d.uvTransform = {std::cos(r) * sx, std::sin(r) * sy, ox, -std::sin(r) * sx, std::cos(r) * sy,
+                     oy};
+    if (ext.Get("texCoord").IsInt()) texCoord = ext.Get("texCoord").GetNumberAsInt();
   }
 
   int32_t textureOf(int index, const std::string& where) {
@@ -710,8 +733,10 @@ class GltfTriangleStream final : public TriangleStream {
         s.corner[size_t(k)][size_t(c)] = d.factor[size_t(c)] * float(std::clamp(value, 0.0, 1.0));
       }
       if (d.texture >= 0) {
-        const float u = float(d.texCoords.get(vertex[k], 0)),
-                    v = float(1 - d.texCoords.get(vertex[k], 1));  // glTF's v runs down the image
+        const double tu = d.texCoords.get(vertex[k], 0), tv = d.texCoords.get(vertex[k], 1);
+        const std::array<double, 6>& m = d.uvTransform;
+        const float u = float(m[0] * tu + m[1] * tv + m[2]),
+                    v = float(1 - (m[3] * tu + m[4] * tv + m[5]));  // glTF's v runs down the image
         if (!std::isfinite(u) || !std::isfinite(v))
           throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
                           ": texture coordinate is NaN or infinite");
