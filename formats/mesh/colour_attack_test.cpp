@@ -335,6 +335,28 @@ TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
           << "corner " << k << " axis " << a;
 }
 
+TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
+  // Lantern.gltf without its Lantern_baseColor.png: "could not be decoded" named no file.
+  const std::string e = error(
+      "missing.gltf",
+      gltfOf(
+          kTriangle + floats({0, 0, 1, 0, 0, 1}),
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":"gone.png"}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+          R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  EXPECT_EQ(e.rfind(tempPath("missing.gltf") +
+                        ": texture 0 (image 0) gone.png: the image could not be read or decoded (",
+                    0),
+            0u)
+      << e;
+  EXPECT_NE(e.find("gone.png"), e.rfind("gone.png")) << e;  // tinygltf's words name it too
+}
+
 TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {
   const std::string fifo = tempPath("buffer.fifo");
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);

@@ -383,6 +383,8 @@ class GltfTriangleStream final : public TriangleStream {
                                             unsigned(bytes.size()), folder);
     if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
+    loadWarning_ = trim(warn);
+    std::replace(loadWarning_.begin(), loadWarning_.end(), '\n', ';');  // one line in a message
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
     visited_.assign(model_.nodes.size(), false);
     onPath_.assign(model_.nodes.size(), false);
@@ -668,7 +670,12 @@ class GltfTriangleStream final : public TriangleStream {
         (image.bits != 8 && image.bits != 16) ||
         image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
                                   size_t(image.bits / 8))
-      throwInputError(at + ": the image could not be decoded");
+      // tinygltf only warns of an image it could not read: its words say why (a missing file).
+      throwInputError(at + (image.uri.empty() || image.uri.starts_with("data:")
+                                ? std::string()
+                                : " " + image.uri) +
+                      ": the image could not be read or decoded" +
+                      (loadWarning_.empty() ? "" : " (" + loadWarning_ + ")"));
     TextureRef ref;
     ref.path = image.uri.empty() ? path() : image.uri;
     ref.place = at;
@@ -750,6 +757,7 @@ class GltfTriangleStream final : public TriangleStream {
   static constexpr uint64_t kMaxInstances = uint64_t{1} << 20;
   uint64_t instances_ = 0;     // nodes visited and primitives drawn, each once per path
   std::vector<bool> visited_;  // per node: reached at least once
+  std::string loadWarning_;    // tinygltf's
   std::vector<bool> onPath_;   // per node: on the path being walked
   bool colour_, skipBad_;
   bool anyColour_ = false;
