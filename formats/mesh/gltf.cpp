@@ -370,9 +370,9 @@ class GltfTriangleStream final : public TriangleStream {
     }
     const std::string_view json = binary ? glbJson(bytes) : std::string_view(bytes);
     if (const size_t at = tooDeepAt(json); at != std::string_view::npos)
-      throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " +
-                      std::to_string(at) + ": nested deeper than " +
-                      std::to_string(kMaxJsonDepth) + " arrays and objects");
+      throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " + std::to_string(at) +
+                      ": nested deeper than " + std::to_string(kMaxJsonDepth) +
+                      " arrays and objects");
     if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
       bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
     const bool ok =
@@ -432,8 +432,8 @@ class GltfTriangleStream final : public TriangleStream {
                             const std::string& path, void*) {
     try {
       out->clear();
-      readFileInChunks(path,
-                       [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
+      readFileInChunks(
+          path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
       return true;
     } catch (const Error& e) {
       *err = e.what();
@@ -522,8 +522,8 @@ class GltfTriangleStream final : public TriangleStream {
       // Anything else (floats, signed values) converts to no index, or to one C++ leaves undefined.
       const int type = d.indices.componentType();
       if (d.indices.components() != 1 || (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
-                                           type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
-                                           type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
+                                          type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+                                          type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
         throwInputError(d.where + " indices: accessor " + std::to_string(primitive.indices) +
                         ": indices must be SCALAR unsigned bytes, shorts or ints");
       d.indexed = true;
@@ -650,8 +650,8 @@ class GltfTriangleStream final : public TriangleStream {
                  sx = scale.IsArray() ? number(scale.Get(0), 1) : 1,
                  sy = scale.IsArray() ? number(scale.Get(1), 1) : 1,
                  r = number(ext.Get("rotation"), 0);
-    d.uvTransform = {std::cos(r) * sx, std::sin(r) * sy, ox, -std::sin(r) * sx, std::cos(r) * sy,
-                     oy};
+    d.uvTransform = {std::cos(r) * sx,  std::sin(r) * sy, ox,
+                     -std::sin(r) * sx, std::cos(r) * sy, oy};
     if (ext.Get("texCoord").IsInt()) texCoord = ext.Get("texCoord").GetNumberAsInt();
   }
 
@@ -671,11 +671,11 @@ class GltfTriangleStream final : public TriangleStream {
         image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
                                   size_t(image.bits / 8))
       // tinygltf only warns of an image it could not read: its words say why (a missing file).
-      throwInputError(at + (image.uri.empty() || image.uri.starts_with("data:")
-                                ? std::string()
-                                : " " + image.uri) +
-                      ": the image could not be read or decoded" +
-                      (loadWarning_.empty() ? "" : " (" + loadWarning_ + ")"));
+      throwInputError(
+          at +
+          (image.uri.empty() || image.uri.starts_with("data:") ? std::string() : " " + image.uri) +
+          ": the image could not be read or decoded" +
+          (loadWarning_.empty() ? "" : " (" + loadWarning_ + ")"));
     TextureRef ref;
     ref.path = image.uri.empty() ? path() : image.uri;
     ref.place = at;
@@ -769,8 +769,9 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;
-  std::map<std::pair<int, int>, std::pair<std::shared_ptr<std::map<std::string, std::vector<float>>>,
-                                          std::shared_ptr<std::vector<uint32_t>>>>
+  std::map<std::pair<int, int>,
+           std::pair<std::shared_ptr<std::map<std::string, std::vector<float>>>,
+                     std::shared_ptr<std::vector<uint32_t>>>>
       dracoOf_;  // by mesh and primitive
 };
 

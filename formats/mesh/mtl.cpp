@@ -29,8 +29,8 @@ int optionArity(std::string_view option) {
 }  // namespace
 
 int32_t MtlTextures::add(TextureRef texture) {
-  const auto [at, added] = index.try_emplace({texture.path, texture.wrapU, texture.wrapV},
-                                             int32_t(list.size()));
+  const auto [at, added] =
+      index.try_emplace({texture.path, texture.wrapU, texture.wrapV}, int32_t(list.size()));
   if (added) list.push_back(std::move(texture));
   return at->second;
 }
