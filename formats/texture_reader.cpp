@@ -1,9 +1,12 @@
 // The texture reader module: a file in, RGB floats out, through OpenImageIO.
 #include "formats/texture_reader.h"
 
+#include "formats/mesh/surface_colour.h"
+
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -27,8 +30,7 @@ extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* imag
   const OIIO::ImageSpec& spec = in->spec();
   const int channels = spec.nchannels;
   // A picture a mesh can use: at most 65536 texels a side and 2^30 in all.
-  if (spec.width <= 0 || spec.height <= 0 || spec.width > 65536 || spec.height > 65536 ||
-      int64_t(spec.width) * spec.height > (int64_t{1} << 30) || channels <= 0)
+  if (!svodag::isTextureSize(spec.width, spec.height) || channels <= 0)
     return fail(error, errorSize,
                 "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
                     " texels and " + std::to_string(channels) +
@@ -41,8 +43,16 @@ extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* imag
   if (!rgb) return fail(error, errorSize, "out of memory for the texels");
   // Grey (and grey with alpha) is the same value in R, G and B; alpha is not used.
   for (size_t t = 0; t < texels; ++t)
-    for (size_t k = 0; k < 3; ++k)
-      rgb[t * 3 + k] = std::clamp(all[t * size_t(channels) + (channels >= 3 ? k : 0)], 0.0f, 1.0f);
+    for (size_t k = 0; k < 3; ++k) {
+      const float value = all[t * size_t(channels) + (channels >= 3 ? k : 0)];
+      if (!std::isfinite(value)) {  // std::clamp would pass a NaN on as the colour
+        std::free(rgb);
+        return fail(error, errorSize,
+                    "texel (" + std::to_string(t % size_t(spec.width)) + ", " +
+                        std::to_string(t / size_t(spec.width)) + ") is NaN or infinite");
+      }
+      rgb[t * 3 + k] = std::clamp(value, 0.0f, 1.0f);
+    }
   image->width = spec.width;
   image->height = spec.height;
   image->encodedSrgb = spec.format.is_floating_point() ? 0 : 1;

@@ -14,6 +14,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/colour_read_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/colour_attack_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/gltf_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp
@@ -34,6 +35,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/tiled_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/octree_colours_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/texture_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp

@@ -5,6 +5,9 @@
 // TEXCOORD_n. The whole model is held in memory while it is read.
 // Debian's header-only route (its README.Debian): the implementation in
 // this file, stb_image from libstb for the images, nlohmann-json for the JSON.
+// Before tinygltf, which declares it under hidden visibility.
+#include <unistd.h>
+
 #define TINYGLTF_IMPLEMENTATION
 #define TINYGLTF_NO_STB_IMAGE_WRITE
 #include <tiny_gltf.h>
@@ -12,12 +15,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <map>
+#include <span>
 
 #include <draco/compression/decode.h>
 #include <draco/mesh/mesh.h>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "formats/mesh/readers.h"
 
 namespace svodag {
@@ -66,13 +72,103 @@ Point3 transform(const Matrix& m, const Point3& p) {
   return out;
 }
 
+// tinygltf reads a JSON value (extras, extensions) by recursion: 200 000 nested arrays in a
+// 400 KB file overflowed the stack. The nesting is checked on the text first.
+constexpr int kMaxJsonDepth = 64;
+
+// The byte at which `json` nests deeper than kMaxJsonDepth arrays and objects, or npos. The
+// brackets in strings are text.
+size_t tooDeepAt(std::string_view json) {
+  int depth = 0;
+  bool inString = false;
+  for (size_t i = 0; i < json.size(); ++i) {
+    const char c = json[i];
+    if (inString) {
+      if (c == '\\')
+        ++i;
+      else if (c == '"')
+        inString = false;
+    } else if (c == '"') {
+      inString = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth) return i;
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+  return std::string_view::npos;
+}
+
+// The JSON chunk of a .glb, empty if it is no GLB (tinygltf says so).
+std::string_view glbJson(std::string_view glb) {
+  uint32_t type = 0, length = 0;
+  if (glb.size() < 20 || glb.substr(0, 4) != "glTF") return {};
+  std::memcpy(&length, glb.data() + 12, 4);
+  std::memcpy(&type, glb.data() + 16, 4);
+  if (type != 0x4E4F534A || length > glb.size() - 20) return {};
+  return glb.substr(20, length);
+}
+
+// tinygltf 2.8 refuses an indices accessor without a buffer view, which is what a
+// KHR_draco_mesh_compression primitive has (its corners are in the Draco data, which is what
+// is read): such a primitive's "indices" is dropped from the JSON before tinygltf reads it.
+std::string withoutDracoIndices(const std::string& text) {
+  nlohmann::json json = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (json.is_discarded() || !json.is_object() || !json.contains("meshes") ||
+      !json["meshes"].is_array())
+    return text;  // tinygltf says what is wrong
+  for (nlohmann::json& mesh : json["meshes"]) {
+    if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array())
+      continue;
+    for (nlohmann::json& primitive : mesh["primitives"])
+      if (primitive.is_object() && primitive.contains("extensions") &&
+          primitive["extensions"].is_object() &&
+          primitive["extensions"].contains("KHR_draco_mesh_compression"))
+        primitive.erase("indices");
+  }
+  return json.dump();
+}
+
+// A .glb with its JSON chunk replaced by edit(JSON); unchanged if it is no GLB (tinygltf says so).
+std::string withGlbJson(const std::string& glb, std::string (*edit)(const std::string&)) {
+  const std::string_view chunk = glbJson(glb);
+  if (chunk.empty()) return glb;
+  const size_t jsonLength = chunk.size();
+  std::string json = edit(std::string(chunk));
+  json.resize((json.size() + 3) / 4 * 4, ' ');  // chunks are 4-byte aligned, JSON padded by blanks
+  std::string out = glb.substr(0, 12);
+  const uint32_t length = uint32_t(json.size()), type = 0x4E4F534A;
+  out.append(reinterpret_cast<const char*>(&length), 4);
+  out.append(reinterpret_cast<const char*>(&type), 4);
+  out += json;
+  out += glb.substr(20 + jsonLength);
+  const uint32_t total = uint32_t(out.size());
+  std::memcpy(out.data() + 8, &total, 4);
+  return out;
+}
+
 WrapMode wrapOf(int mode) {
   return mode == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE     ? WrapMode::Clamp
          : mode == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT ? WrapMode::Mirror
                                                          : WrapMode::Repeat;
 }
 
-// An accessor's elements, checked against its buffer.
+// The bytes of buffer view `index`, checked to lie inside its buffer (without overflow: offsets
+// and lengths are any u64 the JSON gives).
+std::span<const unsigned char> viewBytes(const tinygltf::Model& model, int index,
+                                         const std::string& at) {
+  if (index < 0 || size_t(index) >= model.bufferViews.size())
+    throwInputError(at + ": no buffer view " + std::to_string(index));
+  const tinygltf::BufferView& view = model.bufferViews[size_t(index)];
+  if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
+    throwInputError(at + ": buffer view " + std::to_string(index) + " has no buffer");
+  const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
+  if (view.byteLength > buffer.size() || view.byteOffset > buffer.size() - view.byteLength)
+    throwInputError(at + ": buffer view " + std::to_string(index) + " lies outside its buffer");
+  return {buffer.data() + view.byteOffset, view.byteLength};
+}
+
+// An accessor's elements, checked against its buffer view.
 class AccessorView {
  public:
   AccessorView() = default;
@@ -81,29 +177,55 @@ class AccessorView {
       throwInputError(where + ": no accessor " + std::to_string(index));
     const tinygltf::Accessor& a = model.accessors[size_t(index)];
     const std::string at = where + ": accessor " + std::to_string(index);
-    if (a.sparse.isSparse) throwInputError(at + ": sparse accessors are not supported");
-    if (a.bufferView < 0 || size_t(a.bufferView) >= model.bufferViews.size())
-      throwInputError(at + ": no buffer view");
-    const tinygltf::BufferView& view = model.bufferViews[size_t(a.bufferView)];
-    if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
-      throwInputError(at + ": no buffer");
-    const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
     components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
-    const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(a.componentType));
-    if (components_ <= 0 || componentBytes <= 0)
-      throwInputError(at + ": unknown type or component type");
     type_ = a.componentType;
     normalized_ = a.normalized;
     count_ = a.count;
-    const size_t element = size_t(components_) * size_t(componentBytes);
-    stride_ = view.byteStride ? view.byteStride : element;
-    const uint64_t start = uint64_t(view.byteOffset) + a.byteOffset;
-    const uint64_t need = count_ == 0 ? 0 : uint64_t(stride_) * (count_ - 1) + element;
-    if (a.byteOffset + need > view.byteLength || start + need > buffer.size() || stride_ < element)
-      throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
-                      std::to_string(a.bufferView) + " of " + std::to_string(view.byteLength) +
-                      " bytes");
-    data_ = buffer.data() + start;
+    if (components_ <= 0 || tinygltf::GetComponentSizeInBytes(uint32_t(type_)) <= 0)
+      throwInputError(at + ": unknown type or component type");
+    if (!a.sparse.isSparse) {
+      bind(model, a.bufferView, a.byteOffset, at);
+      return;
+    }
+    // Sparse: the base (zeros without a buffer view) with its replaced elements, held decoded.
+    if (count_ > kMaxSparseValues / size_t(std::max(components_, 1)))
+      throwInputError(at + ": a sparse accessor of " + std::to_string(count_) +
+                      " elements (at most " + std::to_string(kMaxSparseValues) +
+                      " values are decoded)");
+    if (a.bufferView >= 0) bind(model, a.bufferView, a.byteOffset, at);
+    auto decoded = std::make_shared<std::vector<double>>(count_ * size_t(components_), 0.0);
+    for (size_t i = 0; a.bufferView >= 0 && i < count_; ++i)
+      for (int c = 0; c < components_; ++c)
+        (*decoded)[i * size_t(components_) + size_t(c)] = get(i, c);
+    const auto& sparse = a.sparse;
+    if (sparse.count < 0 || sparse.indices.byteOffset < 0 || sparse.values.byteOffset < 0)
+      throwInputError(at + ": a negative sparse count or offset");
+    const int indexType = sparse.indices.componentType;
+    if (indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+      throwInputError(at + ": sparse indices must be unsigned bytes, shorts or ints");
+    AccessorView indices, values;
+    indices.components_ = 1, indices.type_ = indexType, indices.count_ = size_t(sparse.count);
+    indices.bind(model, sparse.indices.bufferView, uint64_t(sparse.indices.byteOffset),
+                 at + " sparse indices");
+    values.components_ = components_, values.type_ = type_, values.normalized_ = normalized_;
+    values.count_ = size_t(sparse.count);
+    values.bind(model, sparse.values.bufferView, uint64_t(sparse.values.byteOffset),
+                at + " sparse values");
+    for (size_t k = 0; k < size_t(sparse.count); ++k) {
+      const uint64_t element = uint64_t(indices.get(k, 0));
+      if (element >= count_)
+        throwInputError(at + ": sparse index " + std::to_string(k) + " is " +
+                        std::to_string(element) + ", past its " + std::to_string(count_) +
+                        " elements");
+      for (int c = 0; c < components_; ++c)
+        (*decoded)[element * size_t(components_) + size_t(c)] = values.get(k, c);
+    }
+    data_ = reinterpret_cast<const unsigned char*>(decoded->data());
+    stride_ = sizeof(double) * size_t(components_);
+    type_ = kDecodedDouble, normalized_ = false;
+    decoded_ = std::move(decoded);
   }
 
   // Values decoded elsewhere (a Draco primitive's), `components` floats or one u32 each.
@@ -122,6 +244,7 @@ class AccessorView {
 
   size_t count() const { return count_; }
   int components() const { return components_; }
+  int componentType() const { return type_; }
   double get(size_t i, int c) const {
     const unsigned char* p = data_ + i * stride_;
     auto load = [&](auto v) {
@@ -141,16 +264,42 @@ class AccessorView {
         return normalized_ ? std::max(load(int16_t{}) / 32767.0, -1.0) : load(int16_t{});
       case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
         return load(uint32_t{});
-      default:
+      default:  // kDecodedDouble
         return load(double{});
     }
   }
 
  private:
+  static constexpr int kDecodedDouble = 0;  // no glTF component type: doubles decoded here
+  static constexpr size_t kMaxSparseValues = size_t{1} << 26;
+
+  // Views `count_` elements of `type_` x `components_` at `byteOffset` in buffer view `viewIndex`,
+  // checked to fit without overflow.
+  void bind(const tinygltf::Model& model, int viewIndex, uint64_t byteOffset,
+            const std::string& at) {
+    const std::span<const unsigned char> bytes = viewBytes(model, viewIndex, at);
+    const tinygltf::BufferView& view = model.bufferViews[size_t(viewIndex)];
+    const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(type_));
+    if (components_ <= 0 || componentBytes <= 0)
+      throwInputError(at + ": unknown type or component type");
+    const size_t element = size_t(components_) * size_t(componentBytes);
+    stride_ = view.byteStride ? view.byteStride : element;
+    // The last element's end, byteOffset + stride * (count - 1) + element, within the view.
+    const uint64_t room = byteOffset > bytes.size() ? 0 : bytes.size() - byteOffset;
+    const bool fits =
+        count_ == 0 || (element <= room && (count_ - 1) <= (room - element) / stride_);
+    if (byteOffset > bytes.size() || !fits || stride_ < element)
+      throwInputError(at + ": " + std::to_string(count_) + " elements do not fit in buffer view " +
+                      std::to_string(viewIndex) + " of " + std::to_string(view.byteLength) +
+                      " bytes");
+    data_ = bytes.data() + byteOffset;
+  }
+
   const unsigned char* data_ = nullptr;
   size_t stride_ = 0, count_ = 0;
   int components_ = 0, type_ = 0;
   bool normalized_ = false;
+  std::shared_ptr<const std::vector<double>> decoded_;  // a sparse accessor's elements
 };
 
 // One primitive of one node: its triangles in order.
@@ -162,6 +311,7 @@ struct Draw {
   bool indexed = false, hasColours = false, coloured = false;
   LinearRgb factor{1, 1, 1};
   int32_t texture = -1;
+  std::array<double, 6> uvTransform{1, 0, 0, 0, 1, 0};  // u' = m0 u + m1 v + m2, v' = m3 u + ...
   // A Draco primitive's attributes and corners, decoded, which the views above view.
   std::shared_ptr<std::map<std::string, std::vector<float>>> decodedAttributes;
   std::shared_ptr<std::vector<uint32_t>> decodedCorners;
@@ -207,27 +357,48 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks(
-        {&tinygltf::FileExists, &keepPath, &tinygltf::ReadWholeFile, &refuseWrite, nullptr});
+    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, nullptr});
     // --no-colour decodes no image.
-    loader.SetImageLoader(colour_ ? &tinygltf::LoadImageData : &skipImage, nullptr);
-    bool ok;
+    loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
+    std::string bytes;
+    std::string folder;  // what the file's URIs are relative to
     if (source.bytes) {
-      const auto* data = reinterpret_cast<const unsigned char*>(source.bytes->data());
-      ok = binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn, data,
-                                                unsigned(source.bytes->size()))
-                  : loader.LoadASCIIFromString(&model_, &err, &warn, source.bytes->data(),
-                                               unsigned(source.bytes->size()), "");
+      bytes = *source.bytes;
     } else {
-      ok = binary ? loader.LoadBinaryFromFile(&model_, &err, &warn, source.path)
-                  : loader.LoadASCIIFromFile(&model_, &err, &warn, source.path);
+      readFileInChunks(source.path, [&](const char* data, size_t n) { bytes.append(data, n); });
+      folder = std::filesystem::path(source.path).parent_path().string();
     }
+    const std::string_view json = binary ? glbJson(bytes) : std::string_view(bytes);
+    if (const size_t at = tooDeepAt(json); at != std::string_view::npos)
+      throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " + std::to_string(at) +
+                      ": nested deeper than " + std::to_string(kMaxJsonDepth) +
+                      " arrays and objects");
+    if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
+      bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
+    const bool ok =
+        binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn,
+                                             reinterpret_cast<const unsigned char*>(bytes.data()),
+                                             unsigned(bytes.size()), folder)
+               : loader.LoadASCIIFromString(&model_, &err, &warn, bytes.data(),
+                                            unsigned(bytes.size()), folder);
     if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
+    loadWarning_ = trim(warn);
+    std::replace(loadWarning_.begin(), loadWarning_.end(), '\n', ';');  // one line in a message
     const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
+    visited_.assign(model_.nodes.size(), false);
+    onPath_.assign(model_.nodes.size(), false);
     if (model_.scenes.empty()) {
+      // No scene: every root node (each child is drawn under its parent only).
+      std::vector<bool> isChild(model_.nodes.size(), false);
+      for (const tinygltf::Node& node : model_.nodes)
+        for (int child : node.children)
+          if (child >= 0 && size_t(child) < isChild.size()) isChild[size_t(child)] = true;
       for (size_t n = 0; n < model_.nodes.size(); ++n)
-        visit(int(n), identity(), 0);  // no scene: every node
+        if (!isChild[n]) visit(int(n), identity(), 0);
+      // Nodes that are all someone's child lie on a cycle: an error.
+      for (size_t n = 0; n < model_.nodes.size(); ++n)
+        if (!visited_[n]) visit(int(n), identity(), 0);
     } else {
       if (size_t(scene) >= model_.scenes.size())
         throwInputError(path() + ": scene " + std::to_string(scene) + " does not exist");
@@ -238,6 +409,36 @@ class GltfTriangleStream final : public TriangleStream {
   static bool skipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int,
                         const unsigned char*, int, void*) {
     return true;
+  }
+  // An image's size is read before it is decoded: a few bytes can declare a huge picture.
+  static bool loadImage(tinygltf::Image* image, const int index, std::string* err,
+                        std::string* warn, int width, int height, const unsigned char* bytes,
+                        int size, void* user) {
+    int w = 0, h = 0, channels = 0;
+    if (stbi_info_from_memory(bytes, size, &w, &h, &channels) && !isTextureSize(w, h)) {
+      *err = "image " + std::to_string(index) + ": an image of " + std::to_string(w) + " x " +
+             std::to_string(h) + " texels is larger than a texture may be (" +
+             std::to_string(kMaxTextureSide) + " a side, " + std::to_string(kMaxTextureTexels) +
+             " in all)";
+      return false;
+    }
+    return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, user);
+  }
+  // Buffers and images by URI: regular files only (tinygltf's own would wait on a FIFO forever).
+  static bool fileExists(const std::string& path, void*) {
+    return ::access(path.c_str(), F_OK) == 0;
+  }
+  static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
+                            const std::string& path, void*) {
+    try {
+      out->clear();
+      readFileInChunks(
+          path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
+      return true;
+    } catch (const Error& e) {
+      *err = e.what();
+      return false;
+    }
   }
   static std::string keepPath(const std::string& path, void*) { return path; }
   static bool refuseWrite(std::string* err, const std::string&, const std::vector<unsigned char>&,
@@ -254,9 +455,18 @@ class GltfTriangleStream final : public TriangleStream {
   void visit(int index, const Matrix& parent, int depth) {
     if (index < 0 || size_t(index) >= model_.nodes.size())
       throwInputError(path() + ": node " + std::to_string(index) + " does not exist");
+    if (onPath_[size_t(index)])
+      throwInputError(path() + ": node " + std::to_string(index) + " lies on a cycle");
+    // A node of several parents (instancing, against the spec but written by exporters) is drawn
+    // once per path: n levels of two parents are 2^n paths, so the paths are counted.
+    if (++instances_ > kMaxInstances)
+      throwInputError(path() + ": node " + std::to_string(index) + ": more than " +
+                      std::to_string(kMaxInstances) +
+                      " node and primitive instances (nodes shared by several parents multiply)");
+    visited_[size_t(index)] = true;
     if (depth > 64)
       throwInputError(path() + ": node " + std::to_string(index) +
-                      ": nodes nested more than 64 deep (a cycle?)");
+                      ": nodes nested more than 64 deep");
     const tinygltf::Node& node = model_.nodes[size_t(index)];
     const Matrix m = multiply(parent, localMatrix(node));
     if (node.mesh >= 0) {
@@ -267,10 +477,16 @@ class GltfTriangleStream final : public TriangleStream {
       for (size_t p = 0; p < mesh.primitives.size(); ++p)
         addDraw(mesh.primitives[p], m, node.mesh, int(p));
     }
+    onPath_[size_t(index)] = true;
     for (int child : node.children) visit(child, m, depth + 1);
+    onPath_[size_t(index)] = false;
   }
 
   void addDraw(const tinygltf::Primitive& primitive, const Matrix& m, int mesh, int index) {
+    if (++instances_ > kMaxInstances)
+      throwInputError(path() + ": mesh " + std::to_string(mesh) + ": more than " +
+                      std::to_string(kMaxInstances) +
+                      " node and primitive instances (nodes shared by several parents multiply)");
     Draw d;
     d.where = path() + ": mesh " + std::to_string(mesh) + " primitive " + std::to_string(index);
     d.matrix = m;
@@ -287,7 +503,13 @@ class GltfTriangleStream final : public TriangleStream {
     };
     if (const auto draco = primitive.extensions.find("KHR_draco_mesh_compression");
         draco != primitive.extensions.end()) {
-      decodeDraco(draco->second, d);
+      // Decoded once, however many nodes draw it.
+      auto& decoded = dracoOf_[{mesh, index}];
+      if (!decoded.first) {
+        decodeDraco(draco->second, d);
+        decoded = {d.decodedAttributes, d.decodedCorners};
+      }
+      useDraco(decoded.first, decoded.second, d);
       if (colour_) addColour(primitive, attribute, d);
       draws_.push_back(std::move(d));
       return;
@@ -297,6 +519,13 @@ class GltfTriangleStream final : public TriangleStream {
     if (d.positions.components() != 3) throwInputError(d.where + ": POSITION is not a VEC3");
     if (primitive.indices >= 0) {
       d.indices = AccessorView(model_, primitive.indices, d.where + " indices");
+      // Anything else (floats, signed values) converts to no index, or to one C++ leaves undefined.
+      const int type = d.indices.componentType();
+      if (d.indices.components() != 1 || (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+                                          type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+                                          type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
+        throwInputError(d.where + " indices: accessor " + std::to_string(primitive.indices) +
+                        ": indices must be SCALAR unsigned bytes, shorts or ints");
       d.indexed = true;
     }
     if (colour_) addColour(primitive, attribute, d);
@@ -329,17 +558,9 @@ class GltfTriangleStream final : public TriangleStream {
     const tinygltf::Value& ids = extension.Get("attributes");
     if (!viewIndex.IsInt() || !ids.IsObject())
       throwInputError(at + ": no bufferView or attributes");
-    const int v = viewIndex.GetNumberAsInt();
-    if (v < 0 || size_t(v) >= model_.bufferViews.size())
-      throwInputError(at + ": no buffer view " + std::to_string(v));
-    const tinygltf::BufferView& view = model_.bufferViews[size_t(v)];
-    if (view.buffer < 0 || size_t(view.buffer) >= model_.buffers.size() ||
-        view.byteOffset + view.byteLength > model_.buffers[size_t(view.buffer)].data.size())
-      throwInputError(at + ": buffer view " + std::to_string(v) + " lies outside its buffer");
+    const std::span<const unsigned char> bytes = viewBytes(model_, viewIndex.GetNumberAsInt(), at);
     draco::DecoderBuffer buffer;
-    buffer.Init(reinterpret_cast<const char*>(model_.buffers[size_t(view.buffer)].data.data() +
-                                              view.byteOffset),
-                view.byteLength);
+    buffer.Init(reinterpret_cast<const char*>(bytes.data()), bytes.size());
     draco::Decoder decoder;
     auto decoded = decoder.DecodeMeshFromBuffer(&buffer);
     if (!decoded.ok()) throwInputError(at + ": " + decoded.status().error_msg_string());
@@ -365,6 +586,12 @@ class GltfTriangleStream final : public TriangleStream {
     for (uint32_t f = 0; f < mesh->num_faces(); ++f)
       for (int k = 0; k < 3; ++k)
         d.decodedCorners->push_back(mesh->face(draco::FaceIndex(f))[k].value());
+  }
+
+  void useDraco(std::shared_ptr<std::map<std::string, std::vector<float>>> attributes,
+                std::shared_ptr<std::vector<uint32_t>> corners, Draw& d) const {
+    d.decodedAttributes = std::move(attributes);
+    d.decodedCorners = std::move(corners);
     const std::vector<float>& positions = d.decodedAttributes->at("POSITION");
     d.positions = AccessorView(positions.data(), positions.size() / 3, 3);
     d.indices = AccessorView(d.decodedCorners->data(), d.decodedCorners->size());
@@ -391,7 +618,11 @@ class GltfTriangleStream final : public TriangleStream {
         d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
       d.coloured = true;
       if (pbr.baseColorTexture.index >= 0) {
-        const std::string set = "TEXCOORD_" + std::to_string(pbr.baseColorTexture.texCoord);
+        int texCoord = pbr.baseColorTexture.texCoord;
+        if (const auto found = pbr.baseColorTexture.extensions.find("KHR_texture_transform");
+            found != pbr.baseColorTexture.extensions.end())
+          readTextureTransform(found->second, d, texCoord);
+        const std::string set = "TEXCOORD_" + std::to_string(texCoord);
         if (!viewOf(attribute, d, set, d.texCoords))
           throwInputError(d.where + ": its material has a texture but no " + set);
         if (d.texCoords.components() != 2 || d.texCoords.count() != d.positions.count())
@@ -400,6 +631,28 @@ class GltfTriangleStream final : public TriangleStream {
       }
     }
     anyColour_ |= d.coloured;
+  }
+
+  // KHR_texture_transform: uv' = T * R * S * uv, and its texCoord. R turns counter-clockwise in
+  // glTF's v-down space: the matrix Khronos' TextureTransformTest and Blender's and Babylon's
+  // readers agree on, not the README's listing (glTF issue 1563).
+  void readTextureTransform(const tinygltf::Value& ext, Draw& d, int& texCoord) const {
+    const std::string at = d.where + ": KHR_texture_transform";
+    auto number = [&](const tinygltf::Value& v, double otherwise) {
+      if (!v.IsNumber() && !v.IsInt()) return otherwise;
+      const double x = v.GetNumberAsDouble();
+      if (!std::isfinite(x)) throwInputError(at + ": a value is NaN or infinite");
+      return x;
+    };
+    const tinygltf::Value &offset = ext.Get("offset"), &scale = ext.Get("scale");
+    const double ox = offset.IsArray() ? number(offset.Get(0), 0) : 0,
+                 oy = offset.IsArray() ? number(offset.Get(1), 0) : 0,
+                 sx = scale.IsArray() ? number(scale.Get(0), 1) : 1,
+                 sy = scale.IsArray() ? number(scale.Get(1), 1) : 1,
+                 r = number(ext.Get("rotation"), 0);
+    d.uvTransform = {std::cos(r) * sx,  std::sin(r) * sy, ox,
+                     -std::sin(r) * sx, std::cos(r) * sy, oy};
+    if (ext.Get("texCoord").IsInt()) texCoord = ext.Get("texCoord").GetNumberAsInt();
   }
 
   int32_t textureOf(int index, const std::string& where) {
@@ -417,7 +670,12 @@ class GltfTriangleStream final : public TriangleStream {
         (image.bits != 8 && image.bits != 16) ||
         image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
                                   size_t(image.bits / 8))
-      throwInputError(at + ": the image could not be decoded");
+      // tinygltf only warns of an image it could not read: its words say why (a missing file).
+      throwInputError(
+          at +
+          (image.uri.empty() || image.uri.starts_with("data:") ? std::string() : " " + image.uri) +
+          ": the image could not be read or decoded" +
+          (loadWarning_.empty() ? "" : " (" + loadWarning_ + ")"));
     TextureRef ref;
     ref.path = image.uri.empty() ? path() : image.uri;
     ref.place = at;
@@ -474,22 +732,33 @@ class GltfTriangleStream final : public TriangleStream {
     s.coloured = d.coloured;
     s.texture = d.texture;
     for (int k = 0; k < 3; ++k) {
-      for (int c = 0; c < 3; ++c)
-        s.corner[size_t(k)][size_t(c)] =
-            d.factor[size_t(c)] *
-            (d.hasColours ? float(std::clamp(d.colours.get(vertex[k], c), 0.0, 1.0)) : 1.0f);
+      for (int c = 0; c < 3; ++c) {
+        const double value = d.hasColours ? d.colours.get(vertex[k], c) : 1.0;
+        if (!std::isfinite(value))  // std::clamp would pass a NaN on as the colour
+          throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
+                          ": COLOR_0 is NaN or infinite");
+        s.corner[size_t(k)][size_t(c)] = d.factor[size_t(c)] * float(std::clamp(value, 0.0, 1.0));
+      }
       if (d.texture >= 0) {
-        const double u = d.texCoords.get(vertex[k], 0), v = d.texCoords.get(vertex[k], 1);
+        const double tu = d.texCoords.get(vertex[k], 0), tv = d.texCoords.get(vertex[k], 1);
+        const std::array<double, 6>& m = d.uvTransform;
+        const float u = float(m[0] * tu + m[1] * tv + m[2]),
+                    v = float(1 - (m[3] * tu + m[4] * tv + m[5]));  // glTF's v runs down the image
         if (!std::isfinite(u) || !std::isfinite(v))
           throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
                           ": texture coordinate is NaN or infinite");
-        s.uv[size_t(k)] = {float(u), float(1 - v)};  // glTF's v runs down the image
+        s.uv[size_t(k)] = {u, v};
       }
     }
     colours_.push_back(s);
   }
 
   tinygltf::Model model_;
+  static constexpr uint64_t kMaxInstances = uint64_t{1} << 20;
+  uint64_t instances_ = 0;     // nodes visited and primitives drawn, each once per path
+  std::vector<bool> visited_;  // per node: reached at least once
+  std::string loadWarning_;    // tinygltf's
+  std::vector<bool> onPath_;   // per node: on the path being walked
   bool colour_, skipBad_;
   bool anyColour_ = false;
   std::vector<Draw> draws_;
@@ -500,6 +769,10 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;
+  std::map<std::pair<int, int>,
+           std::pair<std::shared_ptr<std::map<std::string, std::vector<float>>>,
+                     std::shared_ptr<std::vector<uint32_t>>>>
+      dracoOf_;  // by mesh and primitive
 };
 
 }  // namespace
