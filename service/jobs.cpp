@@ -438,6 +438,11 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
                                    "--progress",
                                    "json",
                                    "--strict"};
+  // An uploaded OBJ's mtllib and map_Kd lines may name any file of the
+  // server (absolute, or with ..): its colour, which would read them, is
+  // off. A solid fill has no surface colour to carry.
+  const bool uploadedObj = r.uploaded && r.inputPath.ends_with(".obj");
+  if (uploadedObj || r.fill == "solid") args.push_back("--no-colour");
   if (config_.threadsPerBuild > 0)
     args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
   if (!config_.memoryPerBuild.empty())
