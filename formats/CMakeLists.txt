@@ -6,6 +6,7 @@
 add_library(svodag_formats
   colour_attribute.cpp
   compact.cpp
+  compact_walk.cpp
   encodings.cpp
   file_io.cpp
   file_mapping.cpp
@@ -25,6 +26,7 @@ add_library(svodag_formats
   mesh/triangle_stream.cpp
   mesh/vertex_store.cpp
   svdag.cpp
+  svdag_prefix.cpp
 )
 add_library(svodag::formats ALIAS svodag_formats)
 target_link_libraries(svodag_formats

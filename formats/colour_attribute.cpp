@@ -286,9 +286,7 @@ std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxErr
   return out;
 }
 
-ColourAttribute ColourAttribute::parse(const DagView& dag,
-                                       const std::vector<std::vector<uint64_t>>& nodeStarts,
-                                       std::span<const uint8_t> directoryEntry,
+ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8_t> directoryEntry,
                                        const std::vector<std::span<const uint8_t>>& countSections,
                                        const std::vector<std::span<const uint8_t>>& dataSections,
                                        const std::vector<uint64_t>& dataItemCounts,
@@ -368,8 +366,11 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
     a.countBytes_ += s.size();
   }
 
-  // Node ranks of each interior level, from its node starts.
-  for (const auto& starts : nodeStarts) {
+  // Node ranks of each interior level, from its node starts (bit w: word w starts a node).
+  for (const auto words : dag.interior) {
+    std::vector<uint64_t> starts((words.size() + 63) / 64, 0);
+    for (size_t at = 0; at < words.size(); at += 1 + size_t(std::popcount(childMaskOf(words[at]))))
+      starts[at >> 6] |= uint64_t{1} << (at & 63);
     std::vector<uint64_t> before(starts.size() + 1, 0);
     for (size_t i = 0; i < starts.size(); ++i)
       before[i + 1] = before[i] + uint64_t(std::popcount(starts[i]));

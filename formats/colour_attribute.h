@@ -78,11 +78,9 @@ std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxErr
 class ColourAttribute {
  public:
   // Validates every byte of the attribute's sections (throws Error(Format)
-  // "<name>: colour level L: <fault>" and the like); used by parseSvdag.
-  // `nodeStarts[l]`: bit w set when word w of interior level l starts a node.
-  static ColourAttribute parse(const DagView& dag,
-                               const std::vector<std::vector<uint64_t>>& nodeStarts,
-                               std::span<const uint8_t> directoryEntry,
+  // "<name>: colour level L: <fault>" and the like) of a validated plain
+  // DAG; used by parseSvdag.
+  static ColourAttribute parse(const DagView& dag, std::span<const uint8_t> directoryEntry,
                                const std::vector<std::span<const uint8_t>>& countSections,
                                const std::vector<std::span<const uint8_t>>& dataSections,
                                const std::vector<uint64_t>& dataItemCounts,

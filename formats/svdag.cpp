@@ -21,77 +21,13 @@
 #include "formats/compact.h"
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
+#include "formats/svdag_prefix.h"
 
 namespace svodag {
 
 using namespace svdag;
 
 namespace {
-
-[[noreturn]] void fail(const std::string& name, const std::string& where,
-                       const std::string& fault) {
-  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
-}
-
-// One entry of the section table as the depth and the attributes fix it
-// (docs/format.md, sections 4 and 13).
-struct ExpectedSection {
-  uint32_t kind = 0;
-  uint32_t level = 0;
-};
-
-// Version 1, or version 2 without attributes: the levels, then the
-// metadata. With colour (version 2, section 16): the directory, then per
-// DAG level l its level section, its count section (1 <= l <= depth-3) and
-// the colour of the octree levels its masks give (l = 0: levels 0 and 1;
-// the leaf level: depth-1 and depth; else l+1), then the metadata. So a
-// prefix that ends with level l's sections holds levels 0..l coloured.
-std::vector<ExpectedSection> expectedLayout(int depth, bool colour, uint32_t interiorKind,
-                                            uint32_t leafKind) {
-  std::vector<ExpectedSection> out;
-  if (colour) out.push_back({colourfile::kDirectory, 0});
-  const int leafLevel = depth - 2;
-  for (int l = 0; l <= leafLevel; ++l) {
-    out.push_back({l < leafLevel ? interiorKind : leafKind, uint32_t(l)});
-    if (!colour) continue;
-    if (l >= 1 && l <= depth - 3) out.push_back({colourfile::kCounts, uint32_t(l)});
-    const int first = l == 0 ? 0 : l + 1, last = l == leafLevel ? depth : l + 1;
-    for (int k = first; k <= last; ++k) out.push_back({colourfile::kData, uint32_t(k)});
-  }
-  out.push_back({kMetadata, 0});
-  return out;
-}
-
-// The section count of a file with colour.
-uint32_t colourSectionCount(int depth) {
-  return uint32_t(expectedLayout(depth, true, kInteriorLevel, kLeafLevel).size());
-}
-
-std::string sectionName(uint32_t index, const ExpectedSection& e) {
-  std::string s = "section " + std::to_string(index);
-  const std::string level = std::to_string(e.level);
-  switch (e.kind) {
-    case kInteriorLevel:
-    case kCompactInteriorLevel:
-      return s + " (interior level " + level + ")";
-    case kLeafLevel:
-    case kCompactLeafLevel:
-      return s + " (leaf level " + level + ")";
-    case colourfile::kDirectory:
-      return s + " (attribute directory)";
-    case colourfile::kCounts:
-      return s + " (colour counts of level " + level + ")";
-    case colourfile::kData:
-      return s + " (colour level " + level + ")";
-    default:
-      return s + " (metadata)";
-  }
-}
-
-bool isLevelKind(uint32_t kind) {
-  return kind == kInteriorLevel || kind == kLeafLevel || kind == kCompactInteriorLevel ||
-         kind == kCompactLeafLevel;
-}
 
 template <class T>
 std::span<const uint8_t> asBytes(std::span<const T> items) {
@@ -100,13 +36,6 @@ std::span<const uint8_t> asBytes(std::span<const T> items) {
 
 uint64_t checksum(std::span<const uint8_t> bytes) {
   return XXH3_64bits(bytes.data(), bytes.size());
-}
-
-// Bit i is set when word i of an interior level starts a node.
-using NodeStarts = std::vector<uint64_t>;
-
-bool isNodeStart(const NodeStarts& starts, uint64_t word) {
-  return starts[word >> 6] >> (word & 63) & 1;
 }
 
 std::string metadataSizeFault(uint64_t bytes) {
@@ -226,19 +155,9 @@ std::string metadataFault(std::string_view text) {
 }
 
 namespace {
-// The voxels a valid reduced DAG holds: a transform moves voxels, never adds any.
-uint64_t voxelsOf(const SymDag& dag) {
-  std::vector<uint64_t> below;
-  for (uint64_t mask : dag.leaves) below.push_back(uint64_t(std::popcount(mask)));
-  for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
-    const SymLevel& level = dag.interior[size_t(l)];
-    std::vector<uint64_t> here(level.nodeCount(), 0);
-    for (uint64_t i = 0; i < level.nodeCount(); ++i)
-      for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c)
-        here[i] += below[level.children[c].node];
-    below = std::move(here);
-  }
-  return below.empty() ? 0 : below[0];
+[[noreturn]] void fail(const std::string& name, const std::string& where,
+                       const std::string& fault) {
+  throw Error(ErrorKind::Format, name + ": " + where + ": " + fault);
 }
 }  // namespace
 
@@ -246,9 +165,8 @@ namespace {
 // The directory (one attribute, `colour`, in this version) and the colour
 // sections, after the levels they count are validated.
 std::shared_ptr<const ColourAttribute> parseColour(
-    const DagView& dag, const std::vector<NodeStarts>& starts,
-    const std::vector<std::span<const uint8_t>>& sections, const std::vector<SectionEntry>& table,
-    uint32_t directoryEntry, const std::vector<uint32_t>& countEntry,
+    const DagView& dag, const std::vector<std::span<const uint8_t>>& sections,
+    const SvdagPrefix& prefix, uint32_t directoryEntry, const std::vector<uint32_t>& countEntry,
     const std::vector<uint32_t>& dataEntry, const std::string& name) {
   const std::span<const uint8_t> dir = sections[directoryEntry];
   const std::string where = "attribute directory";
@@ -259,11 +177,11 @@ std::shared_ptr<const ColourAttribute> parseColour(
   uint32_t count, zero;
   std::memcpy(&count, dir.data(), 4);
   std::memcpy(&zero, dir.data() + 4, 4);
-  if (count != 1 || zero != 0 || table[directoryEntry].itemCount != 1)
+  if (count != 1 || zero != 0 || prefix.entry(int(directoryEntry)).itemCount != 1)
     fail(name, where,
          "names " + std::to_string(count) + " attributes (item count " +
-             std::to_string(table[directoryEntry].itemCount) + ", word 1 " + std::to_string(zero) +
-             ") where 1 (colour) with a zero word is expected");
+             std::to_string(prefix.entry(int(directoryEntry)).itemCount) + ", word 1 " +
+             std::to_string(zero) + ") where 1 (colour) with a zero word is expected");
   colourfile::DirectoryEntry entry;
   std::memcpy(&entry, dir.data() + 8, sizeof entry);
   const char expectedName[32] = "colour";
@@ -286,9 +204,10 @@ std::shared_ptr<const ColourAttribute> parseColour(
   std::vector<uint64_t> items;
   for (size_t l = 1; l < countEntry.size(); ++l)
     if (countEntry[l]) counts[l] = sections[countEntry[l]];
-  for (uint32_t i : dataEntry) data.push_back(sections[i]), items.push_back(table[i].itemCount);
+  for (uint32_t i : dataEntry)
+    data.push_back(sections[i]), items.push_back(prefix.entry(int(i)).itemCount);
   return std::make_shared<const ColourAttribute>(
-      ColourAttribute::parse(dag, starts, dir.subspan(8), counts, data, items, name));
+      ColourAttribute::parse(dag, dir.subspan(8), counts, data, items, name));
 }
 }  // namespace
 
@@ -297,240 +216,55 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   // Sections are read in place as u32 and u64 arrays.
   if (reinterpret_cast<uintptr_t>(bytes.data()) % kSectionAlignment != 0)
     throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
-  if (bytes.size() < sizeof(FileHeader))
-    fail(name, "header",
-         "file is truncated: " + std::to_string(bytes.size()) + " bytes, the header alone needs " +
-             std::to_string(sizeof(FileHeader)));
-  FileHeader header;
-  std::memcpy(&header, bytes.data(), sizeof header);
-  if (std::memcmp(header.magic, kMagic, sizeof kMagic) != 0) {
-    const bool textMode = bytes[1] == 'S' && bytes[2] == 'V' && bytes[3] == 'D';
-    fail(name, "header",
-         textMode ? "wrong magic bytes: the file was altered by a text-mode transfer (line endings "
-                    "or 8th bit)"
-                  : "wrong magic bytes: not a .svdag file");
-  }
-  // The version comes before the checksum: a later version may lay out its
-  // header differently, and "unknown version" is the useful message then.
-  if (header.version != kVersion && header.version != kVersionCompact)
-    fail(name, "header",
-         "unknown version " + std::to_string(header.version) + " (this reader knows versions " +
-             std::to_string(kVersion) + " and " + std::to_string(kVersionCompact) + ")");
-  const bool version2 = header.version == kVersionCompact;
-  if (checksum(bytes.first(offsetof(FileHeader, headerChecksum))) != header.headerChecksum)
-    fail(name, "header", "checksum mismatch: the header is corrupt");
-  if (header.flags != 0) fail(name, "header", "unknown flags " + std::to_string(header.flags));
-  if (header.depth < uint32_t(kMinDepth) || header.depth > uint32_t(kMaxDepth))
-    fail(name, "header",
-         "depth " + std::to_string(header.depth) + " outside [" + std::to_string(kMinDepth) + ", " +
-             std::to_string(kMaxDepth) + "]");
-  const int depth = static_cast<int>(header.depth);
-  SvdagContents out;
-  out.transform = {{header.origin[0], header.origin[1], header.origin[2]}, header.voxelSize};
-  if (!out.transform.isValid())
-    fail(name, "header", "world transform is not finite or voxel size is not positive");
-  const uint32_t levelCount = depth - 1;
-  // Colour: version 2 with the one section count its layout gives.
-  const bool colour = version2 && header.sectionCount == colourSectionCount(depth);
-  const bool compactLevels = version2 && !colour;
-  if (header.sectionCount != levelCount + 1 && !colour)
-    fail(
-        name, "header",
-        std::to_string(header.sectionCount) + " sections, depth " + std::to_string(depth) +
-            " needs " + std::to_string(levelCount + 1) + " (" + std::to_string(levelCount) +
-            " levels and metadata)" +
-            (version2 ? ", or " + std::to_string(colourSectionCount(depth)) + " with colour" : ""));
-  const uint64_t tableBytes = uint64_t{header.sectionCount} * sizeof(SectionEntry);
-  if (bytes.size() < kTableOffset + tableBytes)
-    fail(name, "section table",
-         "file is truncated: " + std::to_string(bytes.size()) + " bytes, the table ends at byte " +
-             std::to_string(kTableOffset + tableBytes));
-  if (checksum(bytes.subspan(kTableOffset, tableBytes)) != header.tableChecksum)
-    fail(name, "section table", "checksum mismatch: the section table is corrupt");
-
-  std::vector<SectionEntry> table(header.sectionCount);
-  std::memcpy(table.data(), bytes.data() + kTableOffset, tableBytes);
-  // A colour file's levels are plain (kinds 1 and 2, section 13); compact
-  // levels with colour are not read yet.
-  const std::vector<ExpectedSection> layout =
-      compactLevels && !colour
-          ? expectedLayout(depth, false, kCompactInteriorLevel, kCompactLeafLevel)
-          : expectedLayout(depth, colour, kInteriorLevel, kLeafLevel);
+  // The prefix validator over the whole file, entry by entry and section by section.
+  SvdagPrefix prefix(bytes.first(std::min(bytes.size(), sizeof(FileHeader))), bytes.size(), name);
+  prefix.readTable(bytes.subspan(kTableOffset, prefix.tableEnd() - kTableOffset));
   std::vector<std::span<const uint8_t>> sections;
-  // Where each kind of section sits in the table.
-  std::vector<uint32_t> levelEntry, countEntry(levelCount, 0), dataEntry(size_t(depth) + 1, 0);
-  uint32_t metadataEntry = 0, directoryEntry = 0;
-  uint64_t previousEnd = kTableOffset + tableBytes;
-  for (uint32_t i = 0; i < header.sectionCount; ++i) {
-    const SectionEntry& e = table[i];
-    const ExpectedSection& expected = layout[i];
-    const uint32_t expectedKind = expected.kind;
-    const std::string where = sectionName(i, expected);
-    if (e.kind != expectedKind || e.level != expected.level)
-      fail(name, where,
-           "kind " + std::to_string(e.kind) + " level " + std::to_string(e.level) + " where kind " +
-               std::to_string(expectedKind) +
-               (colour ? " level " + std::to_string(expected.level) +
-                             " is expected (the directory, then each level with its colour, then "
-                             "metadata)"
-                       : " is expected (levels root first, then metadata)"));
-    // Sections follow each other with the least padding that aligns them, and
-    // the padding is zero: every byte of a valid file is checked.
-    const uint64_t expectedOffset =
-        (previousEnd + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
-    if (e.offset != expectedOffset)
-      fail(name, where,
-           "offset " + std::to_string(e.offset) + " where " + std::to_string(expectedOffset) +
-               " is expected (sections are packed in table order, 8-byte aligned)");
-    if (expectedOffset > bytes.size())
-      fail(name, where, "file is truncated before the section starts");
-    for (uint64_t at = previousEnd; at < expectedOffset; ++at)
-      if (bytes[at] != 0)
-        fail(name, where, "padding byte " + std::to_string(at) + " before the section is not zero");
-    if (e.length > bytes.size() - e.offset)
-      fail(name, where,
-           "file is truncated: the section of " + std::to_string(e.length) +
-               " bytes starts at byte " + std::to_string(e.offset) + " of a " +
-               std::to_string(bytes.size()) + "-byte file");
-    if (isLevelKind(expectedKind) && e.length == 0) fail(name, where, "the level is empty");
-    const uint64_t unit = expectedKind == kInteriorLevel                                    ? 4
-                          : expectedKind == kLeafLevel || expectedKind == kCompactLeafLevel ? 8
-                          : expectedKind == colourfile::kDirectory                          ? 8
-                                                                                            : 1;
-    if (expectedKind == kMetadata && e.itemCount != e.length)
-      fail(name, where,
-           "item count " + std::to_string(e.itemCount) + " differs from the length " +
-               std::to_string(e.length));
-    // Before its bytes are hashed or copied.
-    if (expectedKind == kMetadata && e.length > kMaxMetadataBytes)
-      fail(name, where, metadataSizeFault(e.length));
-    if (e.length % unit != 0)
-      fail(name, where,
-           "length " + std::to_string(e.length) + " is not a multiple of " + std::to_string(unit));
-    auto section = bytes.subspan(e.offset, e.length);
-    if (checksum(section) != e.checksum)
-      fail(name, where, "checksum mismatch: the section is corrupt");
-    if (isLevelKind(expectedKind)) levelEntry.push_back(i);
-    if (expectedKind == kMetadata) metadataEntry = i;
-    if (expectedKind == colourfile::kDirectory) directoryEntry = i;
-    if (expectedKind == colourfile::kCounts) countEntry[expected.level] = i;
-    if (expectedKind == colourfile::kData) dataEntry[expected.level] = i;
-    sections.push_back(section);
-    previousEnd = e.offset + e.length;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    prefix.checkEntry(i);
+    const uint64_t from = prefix.previousEnd(i);
+    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
   }
+  prefix.checkEnd();
+  std::vector<std::span<const uint8_t>> levels;
+  for (int l = 0; l < prefix.levelCount(); ++l)
+    levels.push_back(sections[size_t(prefix.levelEntry(l))]);
+  prefix.addLevels(levels);
+  const std::optional<SymDag> reduced = prefix.checkWhole();
 
-  if (previousEnd != bytes.size())
-    fail(name, "end of file",
-         std::to_string(bytes.size() - previousEnd) + " bytes follow the last section");
-
-  out.dag.depth = depth;
-  std::optional<uint64_t> compactVoxels;  // counted on the reduced DAG when it is not expanded
-  std::vector<NodeStarts> starts;         // of the plain interior levels
-  if (compactLevels) {
-    std::vector<std::span<const uint8_t>> levels;
-    for (uint32_t l = 0; l < levelCount; ++l) levels.push_back(sections[levelEntry[l]]);
-    std::vector<uint64_t> nodes;
-    for (uint32_t l = 0; l < levelCount; ++l) nodes.push_back(table[levelEntry[l]].itemCount);
+  SvdagContents out;
+  out.transform = prefix.transform();
+  out.voxelCount = prefix.header().voxelCount;
+  if (reduced) {
+    out.symmetryGroup = prefix.symmetryGroup();
+    out.compactLevels = prefix.compactLevels();
+    out.dag.depth = prefix.depth();
     if (expandCompact) {
-      out.decoded = decodeCompactLevels(depth, levels, nodes, name, out.symmetryGroup);
+      crashPoint("svdag-expand-compact");  // tests/compact_serve_test.sh: /meta never gets here
+      out.decoded = expandReducedDag(*reduced, name);
       out.dag = out.decoded->view();
-    } else {
-      const SymDag reduced = parseCompact(depth, levels, nodes, name);
-      out.symmetryGroup = groupSize(reduced.group);
-      compactVoxels = voxelsOf(reduced);
     }
-    out.compactLevels = levels;
   } else {
-    // Structure of every level: node headers, node counts, then the references.
-    starts.resize(levelCount - 1);
-    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
-      std::span<const uint32_t> words(
-          reinterpret_cast<const uint32_t*>(sections[levelEntry[l]].data()),
-          sections[levelEntry[l]].size() / 4);
-      starts[l].assign((words.size() + 63) / 64, 0);
-      uint64_t nodes = 0;
-      for (size_t at = 0; at < words.size(); ++nodes) {
-        if (words[at] >> 8 != 0)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   "): reserved header bits are set");
-        const uint32_t mask = childMaskOf(words[at]);
-        if (mask == 0)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   ") has no children");
-        const size_t length = 1 + std::popcount(mask);
-        if (length > words.size() - at)
-          fail(name, where,
-               "node " + std::to_string(nodes) + " (word " + std::to_string(at) +
-                   ") runs past the end of the level");
-        starts[l][at >> 6] |= uint64_t{1} << (at & 63);
-        at += length;
-      }
-      if (nodes != table[levelEntry[l]].itemCount)
-        fail(name, where,
-             "holds " + std::to_string(nodes) + " nodes, the section table says " +
-                 std::to_string(table[levelEntry[l]].itemCount));
-      if (l == 0 && nodes != 1)
-        fail(name, where, "the root level holds " + std::to_string(nodes) + " nodes instead of 1");
-      out.dag.interior.push_back(words);
-    }
-    {
-      const uint32_t l = levelCount - 1;
-      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
-      out.dag.leaves = std::span<const uint64_t>(
-          reinterpret_cast<const uint64_t*>(sections[levelEntry[l]].data()),
-          sections[levelEntry[l]].size() / 8);
-      if (out.dag.leaves.size() != table[levelEntry[l]].itemCount)
-        fail(name, where,
-             "holds " + std::to_string(out.dag.leaves.size()) + " leaves, the section table says " +
-                 std::to_string(table[levelEntry[l]].itemCount));
-      for (size_t i = 0; i < out.dag.leaves.size(); ++i)
-        if (out.dag.leaves[i] == 0) fail(name, where, "leaf " + std::to_string(i) + " is empty");
-    }
-    for (uint32_t l = 0; l + 1 < levelCount; ++l) {
-      const std::string where = sectionName(levelEntry[l], layout[levelEntry[l]]);
-      const bool childIsLeaf = l + 2 == levelCount;
-      const uint64_t childSize =
-          childIsLeaf ? out.dag.leaves.size() : out.dag.interior[l + 1].size();
-      auto words = out.dag.interior[l];
-      uint64_t node = 0;
-      for (size_t at = 0; at < words.size(); ++node) {
-        const int children = std::popcount(childMaskOf(words[at]));
-        for (int c = 0; c < children; ++c) {
-          const uint32_t ref = words[at + 1 + c];
-          if (ref >= childSize)
-            fail(name, where,
-                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                     " is out of range (level " + std::to_string(l + 1) + " has " +
-                     std::to_string(childSize) + (childIsLeaf ? " leaves)" : " words)"));
-          if (!childIsLeaf && !isNodeStart(starts[l + 1], ref))
-            fail(name, where,
-                 "node " + std::to_string(node) + ": child reference " + std::to_string(ref) +
-                     " does not point to the start of a node of level " + std::to_string(l + 1));
-        }
-        at += 1 + children;
-      }
-    }
+    out.dag = prefix.plainLevels();
   }
-  if (colour)
+  if (prefix.colour()) {
+    std::vector<uint32_t> countEntry(size_t(prefix.levelCount()), 0),
+        dataEntry(size_t(prefix.depth()) + 1, 0);
+    uint32_t directoryEntry = 0;
+    for (int i = 0; i < prefix.sectionCount(); ++i) {
+      const ExpectedSection& e = prefix.expected(i);
+      if (e.kind == colourfile::kDirectory) directoryEntry = uint32_t(i);
+      if (e.kind == colourfile::kCounts) countEntry[e.level] = uint32_t(i);
+      if (e.kind == colourfile::kData) dataEntry[e.level] = uint32_t(i);
+    }
     out.colour =
-        parseColour(out.dag, starts, sections, table, directoryEntry, countEntry, dataEntry, name);
-  out.voxelCount = compactVoxels ? *compactVoxels : countTree(out.dag).voxels;
-  if (out.voxelCount != header.voxelCount)
-    fail(name, "header",
-         "voxel count " + std::to_string(header.voxelCount) + " differs from the " +
-             std::to_string(out.voxelCount) + " voxels the levels hold");
-
-  auto meta = sections[metadataEntry];
-  out.metadataJson.assign(reinterpret_cast<const char*>(meta.data()), meta.size());
-  if (const std::string fault = metadataFault(out.metadataJson); !fault.empty())
-    fail(name, sectionName(metadataEntry, layout[metadataEntry]), fault);
-  for (uint32_t l = 0; l < levelCount; ++l)
-    out.levelChecksums.push_back(table[levelEntry[l]].checksum);
+        parseColour(out.dag, sections, prefix, directoryEntry, countEntry, dataEntry, name);
+  }
+  out.metadataJson = prefix.checkMetadata(sections.back());
+  for (int l = 0; l < prefix.levelCount(); ++l)
+    out.levelChecksums.push_back(prefix.entry(prefix.levelEntry(l)).checksum);
   out.fileBytes = bytes.size();
-  out.headerChecksum = header.headerChecksum;
+  out.headerChecksum = prefix.header().headerChecksum;
   return out;
 }
 
@@ -721,8 +455,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
   header.voxelSize = transform.voxelSize;
   header.voxelCount = voxelCount;
   const std::vector<ExpectedSection> layout =
-      expectedLayout(depth, colour, write.symmetryGroup ? kCompactInteriorLevel : kInteriorLevel,
-                     write.symmetryGroup ? kCompactLeafLevel : kLeafLevel);
+      sectionLayout(depth, colour, write.symmetryGroup != 0);
   header.sectionCount = static_cast<uint32_t>(layout.size());
 
   // Sections are written in table order; the header and table go in last,

@@ -394,8 +394,7 @@ void JobRunner::run(const std::string& id) {
     // until the kernel has reaped it: try again for a while.
     for (int attempt = 0;; ++attempt) {
       exec(id, *job, error, exitCode, cancelled);
-      if (cancelled || exitCode == 0 || attempt >= 20 ||
-          error.find("another build is using this work directory") == std::string::npos)
+      if (cancelled || exitCode != int(ErrorKind::Busy) || attempt >= 20)
         break;
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
@@ -439,6 +438,11 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
                                    "--progress",
                                    "json",
                                    "--strict"};
+  // An uploaded OBJ's mtllib and map_Kd lines may name any file of the
+  // server (absolute, or with ..): its colour, which would read them, is
+  // off. A solid fill has no surface colour to carry.
+  const bool uploadedObj = r.uploaded && r.inputPath.ends_with(".obj");
+  if (uploadedObj || r.fill == "solid") args.push_back("--no-colour");
   if (config_.threadsPerBuild > 0)
     args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
   if (!config_.memoryPerBuild.empty())

@@ -9,10 +9,12 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_walk_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/draco_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/colour_read_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/colour_attack_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/gltf_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/obj_test.cpp
@@ -25,6 +27,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
@@ -33,6 +36,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/octree_colours_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/colour_file_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxel_colour_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/texture_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/voxelize_hard_cases_test.cpp
   ${PROJECT_SOURCE_DIR}/render/lanes_test.cpp
@@ -91,6 +95,8 @@ add_test(NAME serve_attack
           $<TARGET_FILE:make_lattice_dag>)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME colour_resume_after_kill
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
 add_test(NAME cancel_resumes
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
@@ -124,5 +130,7 @@ add_test(NAME colour_file
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_file_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)
 add_test(NAME compact_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME compact_serve
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_serve_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME compact_render
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_render_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)

@@ -11,22 +11,6 @@ using namespace test;
 
 namespace {
 
-std::string base64(const std::string& bytes) {
-  static const char* const digits =
-      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  for (size_t i = 0; i < bytes.size(); i += 3) {
-    uint32_t n = uint32_t(uint8_t(bytes[i])) << 16;
-    if (i + 1 < bytes.size()) n |= uint32_t(uint8_t(bytes[i + 1])) << 8;
-    if (i + 2 < bytes.size()) n |= uint32_t(uint8_t(bytes[i + 2]));
-    out += digits[n >> 18 & 63];
-    out += digits[n >> 12 & 63];
-    out += i + 1 < bytes.size() ? digits[n >> 6 & 63] : '=';
-    out += i + 2 < bytes.size() ? digits[n & 63] : '=';
-  }
-  return out;
-}
-
 template <typename T>
 void put(std::string& bytes, T value) {
   bytes.append(reinterpret_cast<const char*>(&value), sizeof value);
@@ -107,8 +91,7 @@ TEST(GltfReader, WithoutColourTheStreamHasNoneAndAColourCountMustMatch) {
 }
 
 TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
-  const std::string root = "/work/shared/data/colour/";
-  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   // The avocado's glTF turns it 180 degrees about y in a node; its OBJ has that baked in.
   std::vector<Triangle> gltf, obj;
   const std::vector<SurfaceColour> colours = coloursOf(root + "avocado/Avocado_lite.gltf", &gltf);
@@ -141,7 +124,7 @@ using namespace test;
 
 TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
   if (std::system("command -v draco_encoder >/dev/null 2>&1") != 0)
-    GTEST_SKIP() << "draco_encoder is not on PATH";
+    FAIL() << "draco_encoder (Debian's draco, deploy/install-deps.sh) is not on PATH";
   const std::string ply =
       writeFile("dc.ply",
                 "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
@@ -174,6 +157,32 @@ TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
   for (int k = 0; k < 3; ++k)
     if (triangles[0].v[size_t(k)] == Point3{0, 0, 0})
       EXPECT_EQ(colours[0].corner[size_t(k)], (LinearRgb{1, 0, 0}));
+  // What Draco's encoder writes (its Box_Draco.glb): an indices accessor without a buffer view,
+  // which tinygltf 2.8 refuses alone.
+  std::string indexed = gltf;
+  const std::string attributes = R"("COLOR_0":1},"extensions")";
+  indexed.replace(indexed.find(attributes), attributes.size(),
+                  R"("COLOR_0":1},"indices":2,"extensions")");
+  const std::string lastAccessor = R"("type":"VEC3"}])";
+  indexed.replace(indexed.find(lastAccessor), lastAccessor.size(),
+                  R"("type":"VEC3"},{"componentType":5125,"count":3,"type":"SCALAR"}])");
+  const std::string indexedPath = writeFile("dci.gltf", indexed);
+  EXPECT_EQ(streamError(indexedPath), "");
+  triangles.clear();
+  EXPECT_EQ(coloursOf(indexedPath, &triangles), colours);
+  EXPECT_EQ(canonical(triangles), canonical({Triangle{{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}}));
+  // The same as a .glb of one JSON chunk (the JSON is rewritten inside its chunk).
+  std::string json = indexed;
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string glb = "glTF";
+  put(glb, uint32_t(2));
+  put(glb, uint32_t(20 + json.size()));
+  put(glb, uint32_t(json.size()));
+  put(glb, uint32_t(0x4E4F534A));  // "JSON"
+  glb += json;
+  triangles.clear();
+  EXPECT_EQ(coloursOf(writeFile("dci.glb", glb), &triangles), colours);
+  EXPECT_EQ(triangles.size(), 1u);
 }
 
 }  // namespace svodag

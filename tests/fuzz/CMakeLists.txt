@@ -36,6 +36,7 @@ set(fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
   ${PROJECT_SOURCE_DIR}/formats/colour_attribute.cpp
+  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
@@ -49,7 +50,9 @@ set(fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
   ${PROJECT_SOURCE_DIR}/formats/colour_attribute.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.h
+  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.h
   ${PROJECT_SOURCE_DIR}/formats/compact.h
+  ${PROJECT_SOURCE_DIR}/formats/compact_walk.h
   ${PROJECT_SOURCE_DIR}/core/symmetry.h
   ${PROJECT_SOURCE_DIR}/formats/file_io.h
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.h

@@ -1,0 +1,430 @@
+// The colour readers under hostile input (glTF, OBJ + MTL): counts and
+// offsets that overflow, node graphs that are no forest, values that are no
+// colour, images that are no files or too large. Each case an error naming
+// the file and the place, never a crash, a hang or a wrong read.
+#include <sys/stat.h>
+
+#include <cmath>
+#include <limits>
+
+#include "formats/mesh/mesh_test_support.h"
+
+#define STB_IMAGE_WRITE_IMPLEMENTATION
+#define STB_IMAGE_WRITE_STATIC
+#include <stb/stb_image_write.h>
+
+namespace svodag {
+
+using namespace test;
+
+namespace {
+
+ReadOptions withColour() {
+  ReadOptions options;
+  options.colour = true;
+  return options;
+}
+
+std::string floats(std::initializer_list<float> values) {
+  std::string s;
+  for (float v : values) s.append(reinterpret_cast<const char*>(&v), sizeof v);
+  return s;
+}
+
+// The triangle (0,0,0) (1,0,0) (0,1,0) as 36 bytes of floats.
+const std::string kTriangle = floats({0, 0, 0, 1, 0, 0, 0, 1, 0});
+
+std::string dataUri(const std::string& bytes) {
+  return "data:application/octet-stream;base64," + base64(bytes);
+}
+
+// A glTF of one buffer (`bytes`, as a data URI) and the given top-level members.
+std::string gltfOf(const std::string& bytes, const std::string& members) {
+  return R"({"asset":{"version":"2.0"},)" + members + R"(,"buffers":[{"byteLength":)" +
+         std::to_string(bytes.size()) + R"(,"uri":")" + dataUri(bytes) + R"("}]})";
+}
+
+// One mesh of one triangle at accessor 0 (bufferView 0, the first 36 bytes).
+const std::string kOneMesh =
+    R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+    R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])";
+
+std::string error(const std::string& name, const std::string& text) {
+  return streamError(writeFile(name, text), withColour());
+}
+
+}  // namespace
+
+TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
+  // 3 * 2^62 + 1 elements of 12 bytes: the byte count wraps to 12.
+  const std::string e = error(
+      "count.gltf",
+      gltfOf(
+          kTriangle,
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":4611686018427387905,"type":"VEC3"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])"));
+  EXPECT_NE(e.find("count.gltf: mesh 0 primitive 0 POSITION: accessor 0: 4611686018427387905 "
+                   "elements do not fit"),
+            std::string::npos)
+      << e;
+}
+
+TEST(GltfAttack, ABufferViewOffsetThatWrapsIsRefused) {
+  // The view's offset is 2^64 - 36: offset + length wraps to 0.
+  const std::string e = error(
+      "offset.gltf",
+      gltfOf(kTriangle,
+             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+             R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+  EXPECT_NE(e.find("offset.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find("buffer view 0"), std::string::npos) << e;
+  const std::string draco = error(
+      "draco-offset.gltf",
+      gltfOf(kTriangle,
+             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"extensions":)"
+             R"({"KHR_draco_mesh_compression":{"bufferView":0,"attributes":{"POSITION":0}}}}]}],)"
+             R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3"}],)"
+             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+  EXPECT_NE(draco.find("draco-offset.gltf: mesh 0 primitive 0: KHR_draco_mesh_compression: buffer "
+                       "view 0 lies outside its buffer"),
+            std::string::npos)
+      << draco;
+}
+
+TEST(GltfAttack, IndicesMustBeUnsignedIntegerScalars) {
+  // Float indices (NaN, -1): a conversion to an index that C++ leaves undefined.
+  const std::string bytes = kTriangle + floats({0, -1, std::nanf("")});
+  for (const std::string& accessor :
+       {std::string(R"({"bufferView":1,"componentType":5126,"count":3,"type":"SCALAR"})"),
+        std::string(R"({"bufferView":1,"componentType":5125,"count":1,"type":"VEC3"})"),
+        std::string(R"({"bufferView":1,"componentType":5122,"count":3,"type":"SCALAR"})")}) {
+    const std::string e = error(
+        "indices.gltf",
+        gltfOf(bytes,
+               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],)"
+               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)" +
+                   accessor +
+                   R"(],"bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                   R"({"buffer":0,"byteOffset":36,"byteLength":12}])"));
+    EXPECT_NE(e.find("indices.gltf: mesh 0 primitive 0 indices: accessor 1: indices must be "
+                     "SCALAR unsigned bytes, shorts or ints"),
+              std::string::npos)
+        << e;
+  }
+}
+
+TEST(GltfAttack, NodesOfManyParentsAreInstancesCountedAndCyclesRefused) {
+  // A node of four parents (Draco's CubeScaledInstances): drawn under each.
+  const std::string shared =
+      writeFile("shared.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)"
+                                                 R"({"children":[1,2]},{"children":[3]},)"
+                                                 R"({"children":[3],"translation":[0,0,5]},)"
+                                                 R"({"mesh":0}],)" +
+                                                     kOneMesh));
+  const std::vector<Triangle> triangles = streamAll(shared, withColour());
+  ASSERT_EQ(triangles.size(), 2u);
+  EXPECT_EQ(triangles[1].v[0], (Point3{0, 0, 5}));
+  // 20 nodes, each the two children of the one above: 2^20 paths to the last, counted, refused.
+  std::string nodes;
+  for (int n = 0; n < 20; ++n)
+    nodes += R"({"children":[)" + std::to_string(n + 1) + "," + std::to_string(n + 1) + "]},";
+  nodes += R"({"mesh":0})";
+  const std::string e =
+      error("diamond.gltf",
+            gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
+  EXPECT_NE(e.find("diamond.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find(": more than 1048576 node and primitive instances (nodes shared by several "
+                   "parents multiply)"),
+            std::string::npos)
+      << e;
+  const std::string cycle = error(
+      "cycle.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],)"
+                                      R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" +
+                                          kOneMesh));
+  EXPECT_EQ(cycle, tempPath("cycle.gltf") + ": node 0 lies on a cycle");
+  // Without scenes, nodes that are all someone's child are a cycle too.
+  const std::string rootless = error(
+      "rootless.gltf",
+      gltfOf(kTriangle, R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" + kOneMesh));
+  EXPECT_EQ(rootless, tempPath("rootless.gltf") + ": node 0 lies on a cycle");
+}
+
+TEST(GltfAttack, JsonNestedTooDeepIsRefusedBeforeItOverflowsTheStack) {
+  // 200 000 nested arrays in extras: tinygltf's recursion overflowed the stack (a crash, colour
+  // or not).
+  const std::string deep = std::string(200000, '[') + std::string(200000, ']');
+  const std::string path =
+      writeFile("deep.gltf",
+                R"({"asset":{"version":"2.0","extras":{"brackets":"[[[[[[[[","v":)" + deep + "}}}");
+  const std::string e = streamError(path);
+  EXPECT_EQ(e, path + ": JSON byte 123: nested deeper than 64 arrays and objects");
+  // 64 deep, strings with brackets and escaped quotes, reads.
+  const std::string ok = std::string(61, '[') + R"("\"[[[[")" + std::string(61, ']');
+  EXPECT_EQ(streamError(writeFile("ok.gltf", gltfOf(kTriangle, R"("extras":)" + ok + "," +
+                                                                   R"("scenes":[{"nodes":[0]}],)"
+                                                                   R"("nodes":[{"mesh":0}],)" +
+                                                                   kOneMesh))),
+            "");
+  // The same in a .glb's JSON chunk.
+  std::string json = R"({"asset":{"version":"2.0","extras":)" + deep + "}}";
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string glb = "glTF";
+  for (uint32_t word : {2u, uint32_t(20 + json.size()), uint32_t(json.size()), 0x4E4F534Au})
+    glb.append(reinterpret_cast<const char*>(&word), 4);
+  const std::string glbPath = writeFile("deep.glb", glb + json);
+  EXPECT_EQ(streamError(glbPath),
+            glbPath + ": JSON chunk byte 97: nested deeper than 64 arrays and objects");
+}
+
+namespace {
+
+// kTriangle's positions under a sparse accessor that moves vertex `index` to (0, 0, 7);
+// `accessor` adds to (or overrides) its members, `base` false drops its buffer view (zeros).
+std::string sparseGltf(const std::string& index, const std::string& accessor, bool base = true) {
+  const std::string bytes = kTriangle + std::string("\2\0\0\0", 4) + floats({0, 0, 7});
+  return gltfOf(bytes, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                       R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                       R"("accessors":[{)" +
+                           std::string(base ? R"("bufferView":0,)" : "") +
+                           R"("componentType":5126,"count":3,"type":"VEC3",)" + accessor +
+                           R"("sparse":{"count":1,"indices":{"bufferView":1,"componentType":)" +
+                           index +
+                           R"(},"values":{"bufferView":2}}}],)"
+                           R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                           R"({"buffer":0,"byteOffset":36,"byteLength":4},)"
+                           R"({"buffer":0,"byteOffset":40,"byteLength":12}])");
+}
+
+}  // namespace
+
+TEST(GltfAttack, SparseAccessorsAreReadAndTheirIndicesChecked) {
+  // Khronos' SimpleSparseAccessor: a base, some elements replaced.
+  const std::vector<Triangle> moved =
+      streamAll(writeFile("sparse.gltf", sparseGltf("5125", "")), withColour());
+  ASSERT_EQ(moved.size(), 1u);
+  EXPECT_EQ(moved[0].v[0], (Point3{0, 0, 0}));
+  EXPECT_EQ(moved[0].v[2], (Point3{0, 0, 7}));
+  // Without a buffer view the base is zeros.
+  const std::vector<Triangle> zeros =
+      streamAll(writeFile("sparse-zeros.gltf", sparseGltf("5125", "", false)), withColour());
+  ASSERT_EQ(zeros.size(), 1u);
+  EXPECT_EQ(zeros[0].v[1], (Point3{0, 0, 0}));
+  EXPECT_EQ(zeros[0].v[2], (Point3{0, 0, 7}));
+  // An index past the elements (2 of 2), a float index type, a count of more values than are
+  // decoded (a few bytes would declare gigabytes of zeros).
+  const std::string where = ": mesh 0 primitive 0 POSITION: accessor 0";
+  // The accessor's own "count":3 made 2.
+  std::string past = sparseGltf("5125", "");
+  past.replace(past.find(R"("count":3,)"), 10, R"("count":2,)");
+  std::string path = writeFile("sparse-past.gltf", past);
+  EXPECT_NE(streamError(path, withColour()).find(": sparse index 0 is 2, past its 2 elements"),
+            std::string::npos)
+      << streamError(path, withColour());
+  path = writeFile("sparse-float.gltf", sparseGltf("5126", ""));
+  EXPECT_EQ(streamError(path, withColour()),
+            path + where + ": sparse indices must be unsigned bytes, shorts or ints");
+  std::string huge = sparseGltf("5125", "", false);
+  huge.replace(huge.find(R"("count":3,)"), 10, R"("count":100000000,)");
+  path = writeFile("sparse-huge.gltf", huge);
+  EXPECT_EQ(streamError(path, withColour()),
+            path + where +
+                ": a sparse accessor of 100000000 elements (at most 67108864 values "
+                "are decoded)");
+}
+
+TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
+  // A child is drawn under its parent, not once more on its own.
+  const std::string path = writeFile(
+      "noscene.gltf",
+      gltfOf(kTriangle,
+             R"("nodes":[{"children":[1],"translation":[5,0,0]},{"mesh":0}],)" + kOneMesh));
+  const std::vector<Triangle> triangles = streamAll(path, withColour());
+  ASSERT_EQ(triangles.size(), 1u);
+  EXPECT_EQ(triangles[0].v[1], (Point3{6, 0, 0}));
+}
+
+TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
+  const std::string colours =
+      kTriangle + floats({1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1});  // vertex 1's green is NaN
+  const std::string e =
+      error("nan-colour.gltf",
+            gltfOf(colours,
+                   R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
+                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
+                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+  EXPECT_EQ(e, tempPath("nan-colour.gltf") +
+                   ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+}
+
+TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
+  // 70000 x 1 texels: stb_image would decode it; a texture has at most 65536 a side.
+  std::string png;
+  const std::vector<uint8_t> texels(70000 * 3, 128);
+  stbi_write_png_to_func(
+      [](void* context, void* data, int size) {
+        static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
+      },
+      &png, 70000, 1, 3, texels.data(), 70000 * 3);
+  const std::string bytes = kTriangle + floats({0, 0, 1, 0, 0, 1});
+  const std::string e = error(
+      "wide.gltf",
+      gltfOf(
+          bytes,
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":")" +
+              dataUri(png) +
+              R"("}],)"
+              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+              R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  EXPECT_NE(e.find("wide.gltf: "), std::string::npos) << e;
+  EXPECT_NE(e.find("image 0"), std::string::npos) << e;
+  EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
+}
+
+TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
+  // KHR_texture_transform (Khronos' TextureTransformTest, SheenCloth): ignored, every colour
+  // would be wrong. Offset (0.5, 0), rotation pi/2, scale (2, 1), on TEXCOORD_1 by the extension.
+  std::string png;
+  const uint8_t texels[3] = {255, 0, 0};
+  stbi_write_png_to_func(
+      [](void* context, void* data, int size) {
+        static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
+      },
+      &png, 1, 1, 3, texels, 3);
+  const std::string path = writeFile(
+      "transform.gltf",
+      gltfOf(
+          kTriangle + floats({9, 9, 9, 9, 9, 9}) + floats({0, 0, 1, 0, 0, 1}),
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1,"TEXCOORD_1":2},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0,)"
+          R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0],"rotation":1.5707963267948966,"scale":[2,1],"texCoord":1}}}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":")" +
+              dataUri(png) +
+              R"("}],)"
+              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"},)"
+              R"({"bufferView":2,"componentType":5126,"count":3,"type":"VEC2"}],)"
+              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+              R"({"buffer":0,"byteOffset":36,"byteLength":24},)"
+              R"({"buffer":0,"byteOffset":60,"byteLength":24}])"));
+  auto stream = openTriangleStream(path, withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 8), 1u);
+  const SurfaceColour& s = stream->colours()->at(0);
+  // (u, v) -> (2u cos r + v sin r + 0.5, -2u sin r + v cos r), then v flipped: (0, 0) -> (0.5,
+  // 1), (1, 0) -> (0.5, 3), (0, 1) -> (1.5, 1).
+  const std::array<std::array<float, 2>, 3> expected = {{{0.5f, 1}, {0.5f, 3}, {1.5f, 1}}};
+  for (int k = 0; k < 3; ++k)
+    for (int a = 0; a < 2; ++a)
+      EXPECT_NEAR(s.uv[size_t(k)][size_t(a)], expected[size_t(k)][size_t(a)], 1e-6)
+          << "corner " << k << " axis " << a;
+}
+
+TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
+  // Lantern.gltf without its Lantern_baseColor.png: "could not be decoded" named no file.
+  const std::string e = error(
+      "missing.gltf",
+      gltfOf(
+          kTriangle + floats({0, 0, 1, 0, 0, 1}),
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+          R"("textures":[{"source":0}],"images":[{"uri":"gone.png"}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+          R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  EXPECT_EQ(e.rfind(tempPath("missing.gltf") +
+                        ": texture 0 (image 0) gone.png: the image could not be read or decoded (",
+                    0),
+            0u)
+      << e;
+  EXPECT_NE(e.find("gone.png"), e.rfind("gone.png")) << e;  // tinygltf's words name it too
+}
+
+TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {
+  const std::string fifo = tempPath("buffer.fifo");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string e = error(
+      "fifo.gltf", R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" +
+                       kOneMesh + R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() +
+                       R"(buffer.fifo"}]})");
+  EXPECT_NE(e.find("not a regular file"), std::string::npos) << e;
+  EXPECT_NE(e.find("buffer.fifo"), std::string::npos) << e;
+}
+
+TEST(ObjAttack, ATextureCoordinateBeyondFloatIsAnError) {
+  const std::string obj =
+      writeFile("far-vt.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 1e39\nf 1 2 3\n");
+  EXPECT_EQ(streamError(obj, withColour()),
+            obj + ":4: vt: texture coordinate is NaN or infinite as a float");
+}
+
+TEST(ObjAttack, VertexColoursThatAreNotReadAreSaidOnce) {
+  // trimesh's nancolor.obj, MeshLab's exports: "v x y z r g b".
+  const std::string obj =
+      writeFile("vc.obj", "v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\nv 0 0 1 1\nf 1 2 3\n");
+  auto stream = openTriangleStream(obj, withColour());
+  std::vector<Triangle> part;
+  while (stream->next(part, 64) > 0) {
+  }
+  EXPECT_EQ(
+      stream->warnings(),
+      std::vector<std::string>{
+          obj + ":1: vertex colours (v x y z r g b) are not read; the vertices are uncoloured"});
+  EXPECT_TRUE(streamWarnings(obj).empty());  // without colour, nothing to say
+}
+
+TEST(MtlAttack, AMapThatIsAFifoIsRefusedNotWaitedFor) {
+  const std::string fifo = tempPath("map.fifo");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  const std::string mtl = writeFile("fifo.mtl", "newmtl m\nmap_Kd " + tempPrefix() + "map.fifo\n");
+  const std::string obj = writeFile("fifo.obj", "mtllib " + tempPrefix() +
+                                                    "fifo.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 "
+                                                    "0\nusemtl m\nf 1/1 2/1 3/1\n");
+  EXPECT_EQ(streamError(obj, withColour()),
+            mtl + ":2: texture " + fifo + ": not a regular file (a FIFO)");
+}
+
+TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
+  // A million map_Kd lines of one image must not read it a million times.
+  const std::string image = writeFile("one.png", "not read by this test");
+  std::string mtl;
+  for (int m = 0; m < 1000; ++m)
+    mtl += "newmtl m" + std::to_string(m) + "\nmap_Kd " + tempPrefix() + "one.png\n";
+  mtl += "newmtl clamped\nmap_Kd -clamp on " + tempPrefix() + "one.png\n";
+  writeFile("many.mtl", mtl);
+  const std::string obj = writeFile(
+      "many.obj", "mtllib " + tempPrefix() +
+                      "many.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl m7\nf 1/1 2/1 3/1\n"
+                      "usemtl clamped\nf 1/1 2/1 3/1\n");
+  auto stream = openTriangleStream(obj, withColour());
+  std::vector<Triangle> part;
+  std::vector<SurfaceColour> colours;
+  while (stream->next(part, 64) > 0)
+    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  const std::vector<TextureRef> textures = stream->textures();
+  ASSERT_EQ(textures.size(), 2u);  // the image under Repeat, and under Clamp
+  EXPECT_EQ(textures[0].path, image);
+  EXPECT_EQ(textures[1].wrapU, WrapMode::Clamp);
+  ASSERT_EQ(colours.size(), 2u);
+  EXPECT_EQ(colours[0].texture, 0);
+  EXPECT_EQ(colours[1].texture, 1);
+}
+
+}  // namespace svodag
