@@ -25,7 +25,7 @@ inline constexpr uint32_t kData = 8;
 inline constexpr uint32_t kTypeRgb8 = 1;
 inline constexpr uint32_t kLossless = 1;
 inline constexpr uint32_t kBoundedError = 2;
-inline constexpr int kMaxError = 127;           // step 2E+1 <= 255
+inline constexpr int kMaxError = 255;           // from 128 up one step spans every code
 inline constexpr int kMinBlockLog2 = 4;         // 16 values
 inline constexpr int kMaxBlockLog2 = 7;         // 128 values
 inline constexpr uint64_t kBlocksPerGroup = 8;  // one u64 bit offset per group of blocks

@@ -187,7 +187,7 @@ TEST(ColourFile, EveryCellOfRandomSetsLosslessAndWithinTheBound) {
     for (uint64_t seed : {1u, 2u}) {
       const VoxelSet set = testing::randomSurfaceVoxels(depth, seed);
       const Coloured c = randomColoured(depth, seed);
-      for (int maxError : {0, 1, 2, 4, 8, 127}) {
+      for (int maxError : {0, 1, 2, 4, 8, 127, 200, 255}) {
         SCOPED_TRACE("depth " + std::to_string(depth) + " seed " + std::to_string(seed) +
                      " error " + std::to_string(maxError));
         const auto parsed = parse(writeColoured(c, maxError));
@@ -365,7 +365,7 @@ TEST(ColourFile, TheWriterRefusesColoursThatDoNotFitTheLevels) {
       writeSvdag(scratch("bad.svdag"), c.dag.view(), kTransform, "{}", colourOptions(levels, 0)),
       Error);
   EXPECT_THROW(writeSvdag(scratch("bad.svdag"), c.dag.view(), kTransform, "{}",
-                          colourOptions(c.levels, 128)),
+                          colourOptions(c.levels, 256)),
                Error);
   EXPECT_FALSE(std::filesystem::exists(scratch("bad.svdag")));
 }
