@@ -394,8 +394,7 @@ void JobRunner::run(const std::string& id) {
     // until the kernel has reaped it: try again for a while.
     for (int attempt = 0;; ++attempt) {
       exec(id, *job, error, exitCode, cancelled);
-      if (cancelled || exitCode != int(ErrorKind::Busy) || attempt >= 20)
-        break;
+      if (cancelled || exitCode != int(ErrorKind::Busy) || attempt >= 20) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
     {
