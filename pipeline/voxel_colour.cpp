@@ -1,7 +1,10 @@
 #include "pipeline/voxel_colour.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+
+#include "core/error.h"
 
 namespace svodag {
 
@@ -99,23 +102,56 @@ void TriangleColour::integrate(const Vec3* p, int count, double& area,
   integral = {c[0], c[1], c[2]};
 }
 
-void ColourSums::add(uint64_t voxelKey, double area, const std::array<double, 3>& integral) {
-  ColourSum s;
-  s.key = voxelKey;
-  s.weight = uint64_t(std::llround(area / kColourAreaUnit)) + 1;
-  for (int k = 0; k < 3; ++k) {
-    const double mean = area > 0 ? integral[size_t(k)] / area : integral[size_t(k)];
-    s.rgb[k] = s.weight * uint64_t(std::llround(std::clamp(mean, 0.0, 1.0) * 65535));
+ColourSums::ColourSums(int depth) : depth_(depth) {
+  const int keyBits = 3 * std::clamp(depth, 0, kMaxDepth);
+  const int bucketBits = std::min(kMaxBucketBits, keyBits);
+  bucketShift_ = keyBits - bucketBits;
+  bucketCount_ = size_t{1} << bucketBits;
+}
+
+void ColourSums::allocate() {
+  cache_.resize(kCacheLines);
+  buckets_.resize(bucketCount_);
+}
+
+uint64_t ColourSums::bytes() const {
+  uint64_t total = cache_.capacity() * sizeof(Line);
+  for (const std::vector<ColourSum>& bucket : buckets_)
+    total += bucket.capacity() * sizeof(ColourSum);
+  return total;
+}
+
+void ColourSums::evict(const Line& line) {
+  const uint64_t base = line.brick << 6;
+  for (uint64_t mask = line.mask; mask != 0; mask &= mask - 1) {
+    const int bit = std::countr_zero(mask);
+    const Slot& slot = line.slots[bit];
+    ColourSum s;
+    s.key = base | uint64_t(bit);
+    s.weight = slot.weight;
+    for (int k = 0; k < 3; ++k) s.rgb[k] = slot.rgb[k];
+    buckets_[s.key >> bucketShift_].push_back(s);
   }
-  sums_.push_back(s);
-  // The same voxel summed many times (a fine mesh): keep about twice the voxels.
-  if (sums_.size() >= nextCompaction_) {
-    reduce(sums_);
-    nextCompaction_ = std::max(nextCompaction_, 2 * sums_.size());
+  logged_ += size_t(std::popcount(line.mask));
+  // The same voxel evicted many times (a fine mesh): keep about twice the voxels.
+  if (logged_ >= nextCompaction_) {
+    compact();
+    nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
   }
 }
 
-void ColourSums::reduce(std::vector<ColourSum>& sums) {
+void ColourSums::flushCache() {
+  for (Line& line : cache_)
+    if (line.mask != 0) {
+      evict(line);
+      line.mask = 0;
+    }
+}
+
+namespace {
+
+// Sorts sums by key and adds up those of one key.
+void reduce(std::vector<ColourSum>& sums) {
   std::sort(sums.begin(), sums.end(),
             [](const ColourSum& a, const ColourSum& b) { return a.key < b.key; });
   size_t out = 0;
@@ -131,20 +167,42 @@ void ColourSums::reduce(std::vector<ColourSum>& sums) {
   sums.resize(out);
 }
 
-std::vector<ColourSum> ColourSums::takeSorted() {
-  reduce(sums_);
-  std::vector<ColourSum> out = std::move(sums_);
-  sums_ = {};
-  return out;
+}  // namespace
+
+void ColourSums::compact() {
+  logged_ = 0;
+  for (std::vector<ColourSum>& bucket : buckets_) {
+    reduce(bucket);
+    logged_ += bucket.size();
+  }
 }
 
+std::vector<ColourSum> ColourSums::takeSorted() { return takeSortedUnion({this}); }
+
 std::vector<ColourSum> ColourSums::takeSortedUnion(std::vector<ColourSums*> parts) {
-  std::vector<ColourSum> all;
+  if (parts.empty()) return {};
+  size_t total = 0;
   for (ColourSums* part : parts) {
-    std::vector<ColourSum> one = part->takeSorted();
-    all.insert(all.end(), one.begin(), one.end());
+    if (part->depth_ != parts.front()->depth_)
+      throw Error(ErrorKind::Internal, "colour sums of different depths");
+    part->flushCache();
+    total += part->logged_;
   }
-  reduce(all);
+  std::vector<ColourSum> all;
+  all.reserve(total);
+  std::vector<ColourSum> bucket;
+  for (size_t b = 0; b < parts.front()->bucketCount_; ++b) {
+    bucket.clear();
+    for (ColourSums* part : parts) {
+      if (part->buckets_.empty()) continue;  // never added to
+      std::vector<ColourSum>& from = part->buckets_[b];
+      bucket.insert(bucket.end(), from.begin(), from.end());
+      from = {};
+    }
+    reduce(bucket);
+    all.insert(all.end(), bucket.begin(), bucket.end());
+  }
+  for (ColourSums* part : parts) *part = ColourSums(part->depth_);
   return all;
 }
 
@@ -152,6 +210,41 @@ std::array<uint16_t, 3> meanColour(const ColourSum& sum) {
   std::array<uint16_t, 3> out{};
   for (int k = 0; k < 3; ++k) out[size_t(k)] = uint16_t((sum.rgb[k] + sum.weight / 2) / sum.weight);
   return out;
+}
+
+uint64_t colourSumsDigest(const std::vector<ColourSum>& sums) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  auto mix = [&h](uint64_t word) {
+    for (int i = 0; i < 8; ++i) h = (h ^ ((word >> (8 * i)) & 0xff)) * 0x100000001b3ULL;
+  };
+  for (const ColourSum& s : sums) {
+    mix(s.key);
+    mix(s.weight);
+    for (uint64_t c : s.rgb) mix(c);
+  }
+  return h;
+}
+
+WholeColouredMesh readWholeColouredMesh(const std::string& path) {
+  ReadOptions options;
+  options.colour = true;
+  auto stream = openTriangleStream(path, options);
+  WholeColouredMesh mesh;
+  std::vector<Triangle> part;
+  while (stream->next(part, 4096) > 0) {
+    if (!stream->colours()) throw Error(ErrorKind::Usage, path + ": the mesh has no colour");
+    mesh.triangles.insert(mesh.triangles.end(), part.begin(), part.end());
+    mesh.colours.insert(mesh.colours.end(), stream->colours()->begin(), stream->colours()->end());
+  }
+  if (mesh.triangles.empty()) throw Error(ErrorKind::Usage, path + ": no triangles");
+  mesh.bounds = {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
+  for (const Triangle& t : mesh.triangles)
+    for (const Point3& p : t.v)
+      for (int a = 0; a < 3; ++a)
+        mesh.bounds.min[a] = std::min(mesh.bounds.min[a], p[a]),
+        mesh.bounds.max[a] = std::max(mesh.bounds.max[a], p[a]);
+  mesh.textures = stream->textures();
+  return mesh;
 }
 
 }  // namespace svodag

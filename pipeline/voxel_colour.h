@@ -5,12 +5,17 @@
 // colours); this file integrates the colour over one such piece and sums
 // the pieces per voxel in integers, so that the sums do not depend on the
 // order of the triangles, the threads or the tiles.
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
+#include "core/morton.h"
 #include "core/vector.h"
+#include "formats/mesh/mesh.h"
 #include "formats/mesh/surface_colour.h"
+#include "formats/mesh/triangle_stream.h"
 #include "pipeline/texture.h"
 
 namespace svodag {
@@ -55,22 +60,90 @@ class TriangleColour {
 };
 
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
-// and reduced (one per voxel).
+// and reduced (one per voxel). As in BrickMap, sums go to a small
+// direct-mapped cache of whole bricks (4^3 voxels' sums); a brick leaves it,
+// when another needs its line, as one record per voxel appended to a bucket
+// chosen by the key's top bits, and the buckets are sorted and reduced each
+// on its own (in cache) when they have doubled and at the end. Integer sums:
+// the result does not depend on the order of the adds or the evictions.
 class ColourSums {
  public:
-  void add(uint64_t voxelKey, double area, const std::array<double, 3>& integral);
+  // Keys of a grid of 2^depth voxels per axis (they choose the buckets).
+  explicit ColourSums(int depth = kMaxDepth);
+
+  void add(uint64_t voxelKey, double area, const std::array<double, 3>& integral) {
+    const uint64_t weight = uint64_t(std::llround(area / kColourAreaUnit)) + 1;
+    uint64_t rgb[3];
+    for (int k = 0; k < 3; ++k) {
+      const double mean = area > 0 ? integral[size_t(k)] / area : integral[size_t(k)];
+      rgb[k] = weight * uint64_t(std::llround(std::clamp(mean, 0.0, 1.0) * 65535));
+    }
+    if (cache_.empty()) allocate();  // only a colour pass pays for the cache and buckets
+    const uint64_t brick = brickKeyOfVoxel(voxelKey);
+    Line& line = cache_[brick & (kCacheLines - 1)];
+    if (line.brick != brick) {
+      if (line.mask != 0) evict(line);
+      line.brick = brick;
+      line.mask = 0;
+    }
+    const int bit = brickBitOfVoxel(voxelKey);
+    Slot& slot = line.slots[bit];
+    if (!(line.mask >> bit & 1)) {
+      line.mask |= uint64_t{1} << bit;
+      slot = {weight, {rgb[0], rgb[1], rgb[2]}};
+      return;
+    }
+    slot.weight += weight;
+    for (int k = 0; k < 3; ++k) slot.rgb[k] += rgb[k];
+  }
+
   std::vector<ColourSum> takeSorted();
-  // Several sums' union (the voxelizers of one job's threads).
+  // Several sums' union (the voxelizers of one job's threads; one depth).
   static std::vector<ColourSum> takeSortedUnion(std::vector<ColourSums*> parts);
-  uint64_t bytes() const { return sums_.capacity() * sizeof(ColourSum); }
+  uint64_t bytes() const;
 
  private:
-  static void reduce(std::vector<ColourSum>& sums);
-  std::vector<ColourSum> sums_;
-  size_t nextCompaction_ = size_t{1} << 16;
+  struct Slot {
+    uint64_t weight, rgb[3];
+  };
+  struct Line {
+    uint64_t brick = 0;
+    uint64_t mask = 0;  // the voxels of `slots` in use; 0: the line is free
+    Slot slots[64];
+  };
+  static constexpr size_t kCacheLines = 256;  // 516 KiB
+  static constexpr int kMaxBucketBits = 12;
+
+  [[gnu::noinline, gnu::cold]] void allocate();
+  [[gnu::noinline, gnu::cold]] void evict(const Line& line);
+  void flushCache();
+  void compact();
+
+  std::vector<Line> cache_;
+  int depth_;
+  int bucketShift_;  // a voxel's bucket is key >> bucketShift_
+  size_t bucketCount_;
+  std::vector<std::vector<ColourSum>> buckets_;  // empty, or bucketCount_ of them
+  size_t logged_ = 0;  // records in all buckets
+  size_t nextCompaction_ = size_t{1} << 22;
 };
 
 // The mean linear colour of summed pieces, in units of 1/65535.
 std::array<uint16_t, 3> meanColour(const ColourSum& sum);
+
+// A digest of sums (FNV-1a over their five words each, in order): two ways
+// of computing the colours give the same sums exactly when these agree.
+uint64_t colourSumsDigest(const std::vector<ColourSum>& sums);
+
+// A coloured mesh read whole, for tests and benchmarks (a build streams):
+// its triangles, a colour for each, their bounds and the textures it names.
+struct WholeColouredMesh {
+  std::vector<Triangle> triangles;
+  std::vector<SurfaceColour> colours;
+  Bounds bounds;
+  std::vector<TextureRef> textures;
+};
+// Error Usage when the mesh has no colour.
+WholeColouredMesh readWholeColouredMesh(const std::string& path);
 
 }  // namespace svodag

@@ -237,6 +237,60 @@ TEST(VoxelColour, SumsDoNotDependOnOrderTilesOrThreads) {
   }
 }
 
+TEST(VoxelColour, TheSampleScansKeepTheirSumsExactly) {
+  // Digests (colourSumsDigest) of each scan's sums made at 4b702dd, before
+  // the colour pass was made faster: the pieces' arithmetic is the same, so
+  // not one bit of any voxel's sums may change; on one thread and on two
+  // shares of alternate triangles in 8 windows.
+  const std::string root = "/work/shared/data/colour/";
+  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  struct Case {
+    std::string mesh;
+    int depth;
+    size_t voxels;
+    uint64_t digest;
+  };
+  const Case cases[] = {
+      {"lee-perry-smith/LeePerrySmith.obj", 8, 185279, 0xae5bb1f3aa386418ULL},
+      {"lee-perry-smith/LeePerrySmith.ply", 8, 185280, 0x52858d8976490c12ULL},
+      {"avocado/Avocado_lite.obj", 8, 130767, 0xefc3b0c8c1d71294ULL},
+      {"avocado/Avocado_lite.ply", 8, 130767, 0x20eab99d996b9358ULL},
+      {"avocado/Avocado_lite.gltf", 6, 8116, 0x46ffc0511b52d0c7ULL},
+  };
+  for (const Case& c : cases) {
+    const WholeColouredMesh mesh = readWholeColouredMesh(root + c.mesh);
+    const std::vector<Triangle>& triangles = mesh.triangles;
+    const std::vector<SurfaceColour>& colours = mesh.colours;
+    const std::vector<Texture> textures = readTextures(mesh.textures, SVODAG_TEXTURE_READER);
+    const WorldTransform grid = fitGrid(mesh.bounds, c.depth, c.mesh);
+    Voxelizer whole(grid, c.depth, VoxelMode::Conservative);
+    whole.enableColour(textures);
+    whole.add(triangles, colours);
+    const std::vector<ColourSum> sums = whole.takeColourSums();
+    EXPECT_EQ(sums.size(), c.voxels) << c.mesh;
+    EXPECT_EQ(colourSumsDigest(sums), c.digest) << c.mesh;
+    std::vector<ColourSum> tiled;
+    const int64_t half = int64_t{1} << (c.depth - 1);
+    for (int64_t x = 0; x < 2 * half; x += half)
+      for (int64_t y = 0; y < 2 * half; y += half)
+        for (int64_t z = 0; z < 2 * half; z += half) {
+          std::vector<Voxelizer> shares;
+          for (int s = 0; s < 2; ++s) {
+            shares.emplace_back(grid, c.depth, VoxelMode::Conservative);
+            shares.back().enableColour(textures);
+            shares.back().setWindow({x, y, z}, {x + half - 1, y + half - 1, z + half - 1});
+          }
+          for (size_t i = 0; i < triangles.size(); ++i)
+            shares[i % 2].add(std::span(&triangles[i], 1), std::span(&colours[i], 1));
+          const std::vector<ColourSum> tile = Voxelizer::takeColourSumsTogether(shares);
+          tiled.insert(tiled.end(), tile.begin(), tile.end());
+        }
+    std::sort(tiled.begin(), tiled.end(),
+              [](const ColourSum& a, const ColourSum& b) { return a.key < b.key; });
+    EXPECT_EQ(colourSumsDigest(tiled), c.digest) << c.mesh << " in tiles";
+  }
+}
+
 TEST(VoxelColour, EveryVoxelOfTheShapeHasAColour) {
   const ColouredMesh mesh = randomMesh(13, 200, 16, 3, false);
   Voxelizer v(kIdentity, 4, VoxelMode::Conservative);

@@ -372,9 +372,12 @@ PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double h
   PolygonOf<Out> half, out;
   auto clip = [axis](const auto& from, auto& to, double bound, double side) {
     to.size = 0;
+    if (from.size == 0) return;
+    // Each vertex's side is computed once, and the next vertex found without a division.
+    double dp = side * (from.p[0][axis] - bound);
     for (int i = 0; i < from.size; ++i) {
-      const Vec3 &p = from.p[i], &q = from.p[(i + 1) % from.size];
-      const double dp = side * (p[axis] - bound), dq = side * (q[axis] - bound);
+      const Vec3 &p = from.p[i], &q = from.p[i + 1 < from.size ? i + 1 : 0];
+      const double dq = side * (q[axis] - bound);
       if (dp >= 0) to.p[to.size++] = p;
       if ((dp < 0) != (dq < 0)) {
         const double t = std::clamp((bound - p[axis]) / (q[axis] - p[axis]), 0.0, 1.0);
@@ -383,6 +386,7 @@ PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double h
         x[axis] = bound;
         to.p[to.size++] = x;
       }
+      dp = dq;
     }
   };
   clip(in, half, lo, 1.0);
@@ -471,7 +475,8 @@ Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode,
       gridSize_(int64_t{1} << depth),
       mode_(mode),
       fill_(fill),
-      bricks_(depth) {
+      bricks_(depth),
+      colourSums_(depth) {
   for (int a = 0; a < 3; ++a) window_.lo[a] = 0, window_.hi[a] = gridSize_ - 1;
   if (depth < kMinDepth || depth > kMaxDepth)
     throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");

@@ -1,11 +1,17 @@
 // Voxelization with and without colour on one mesh, CPU seconds of one
-// thread at depths 10-12 (docs/colour.md, "Cost"):
-//   build/bench/colour_time MESH [libsvodag_texture_reader.so]
+// thread, best of --rounds (docs/colour.md, "Cost"):
+//   build/bench/colour_time MESH [--depths 10,11,12] [--rounds N] [--only plain|colour]
+//                           [--reader libsvodag_texture_reader.so]
+// Each row also gives the digest of the colour sums (colourSumsDigest), so
+// two builds of the voxelizer can be checked to give the same colours.
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <ctime>
+#include <sstream>
+#include <string>
 
 #include "core/error.h"
-#include "formats/mesh/triangle_stream.h"
 #include "pipeline/texture.h"
 #include "pipeline/voxelize.h"
 
@@ -19,50 +25,76 @@ double cpuSeconds() {
   return double(t.tv_sec) + double(t.tv_nsec) * 1e-9;
 }
 
+std::vector<int> parseDepths(const std::string& list) {
+  std::vector<int> depths;
+  std::stringstream in(list);
+  for (std::string item; std::getline(in, item, ',');) depths.push_back(std::stoi(item));
+  return depths;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) try {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: colour_time MESH [TEXTURE_READER]\n");
+    std::fprintf(stderr,
+                 "usage: colour_time MESH [--depths 10,11,12] [--rounds N] [--only plain|colour] "
+                 "[--reader TEXTURE_READER]\n");
     return 2;
   }
-  ReadOptions options;
-  options.colour = true;
-  auto stream = openTriangleStream(argv[1], options);
-  std::vector<Triangle> triangles, part;
-  std::vector<SurfaceColour> colours;
-  while (stream->next(part, 4096) > 0) {
-    triangles.insert(triangles.end(), part.begin(), part.end());
-    if (!stream->colours())
-      throw Error(ErrorKind::Usage, std::string(argv[1]) + ": the mesh has no colour");
-    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  std::vector<int> depths{10, 11, 12};
+  int rounds = 1;
+  std::string only, reader = defaultTextureReaderPath();
+  for (int i = 2; i < argc; ++i) {
+    const std::string arg = argv[i];
+    const bool hasValue = i + 1 < argc;
+    if (arg == "--depths" && hasValue) {
+      depths = parseDepths(argv[++i]);
+    } else if (arg == "--rounds" && hasValue) {
+      rounds = std::max(1, std::atoi(argv[++i]));
+    } else if (arg == "--only" && hasValue) {
+      only = argv[++i];
+    } else if (arg == "--reader" && hasValue) {
+      reader = argv[++i];
+    } else if (i == 2 && arg.rfind("--", 0) != 0) {
+      reader = arg;  // the older form: colour_time MESH TEXTURE_READER
+    } else {
+      throw Error(ErrorKind::Usage, "unknown argument " + arg);
+    }
   }
-  Bounds bounds{{1e300, 1e300, 1e300}, {-1e300, -1e300, -1e300}};
-  for (const Triangle& t : triangles)
-    for (const Point3& p : t.v)
-      for (int a = 0; a < 3; ++a)
-        bounds.min[a] = std::min(bounds.min[a], p[a]),
-        bounds.max[a] = std::max(bounds.max[a], p[a]);
-  const std::vector<Texture> textures =
-      argc > 2 ? readTextures(stream->textures(), argv[2]) : readTextures(stream->textures());
+  const WholeColouredMesh mesh = readWholeColouredMesh(argv[1]);
+  const std::vector<Texture> textures = readTextures(mesh.textures, reader);
   std::printf(
-      "| depth | voxels | without colour, s | with colour, s | ratio "
-      "|\n|---:|---:|---:|---:|---:|\n");
-  for (int depth : {10, 11, 12}) {
-    const WorldTransform grid = fitGrid(bounds, depth, argv[1]);
-    const double t0 = cpuSeconds();
-    Voxelizer plain(grid, depth, VoxelMode::Conservative);
-    plain.add(triangles);
-    const VoxelSet voxels = plain.finish();
-    const double t1 = cpuSeconds();
-    Voxelizer coloured(grid, depth, VoxelMode::Conservative);
-    coloured.enableColour(textures);
-    coloured.add(triangles, colours);
-    const std::vector<ColourSum> sums = coloured.takeColourSums();
-    coloured.finish();
-    const double t2 = cpuSeconds();
-    std::printf("| %d | %llu | %.3f | %.3f | %.1fx |\n", depth,
-                (unsigned long long)voxels.voxelCount(), t1 - t0, t2 - t1, (t2 - t1) / (t1 - t0));
+      "| depth | voxels | coloured voxels | without colour, s | with colour, s | ratio | sums "
+      "digest |\n|---:|---:|---:|---:|---:|---:|---|\n");
+  for (int depth : depths) {
+    const WorldTransform grid = fitGrid(mesh.bounds, depth, argv[1]);
+    double plainTime = 1e300, colourTime = 1e300;
+    uint64_t voxelCount = 0, colouredCount = 0, digest = 0;
+    for (int round = 0; round < rounds; ++round) {
+      if (only != "colour") {
+        const double t0 = cpuSeconds();
+        Voxelizer plain(grid, depth, VoxelMode::Conservative);
+        plain.add(mesh.triangles);
+        voxelCount = plain.finish().voxelCount();
+        plainTime = std::min(plainTime, cpuSeconds() - t0);
+      }
+      if (only != "plain") {
+        const double t0 = cpuSeconds();
+        Voxelizer coloured(grid, depth, VoxelMode::Conservative);
+        coloured.enableColour(textures);
+        coloured.add(mesh.triangles, mesh.colours);
+        const std::vector<ColourSum> sums = coloured.takeColourSums();
+        voxelCount = coloured.finish().voxelCount();
+        colourTime = std::min(colourTime, cpuSeconds() - t0);
+        colouredCount = sums.size();
+        digest = colourSumsDigest(sums);
+      }
+    }
+    std::printf("| %d | %llu | %llu | %.3f | %.3f | %.2fx | %016llx |\n", depth,
+                (unsigned long long)voxelCount, (unsigned long long)colouredCount,
+                only == "colour" ? 0.0 : plainTime, only == "plain" ? 0.0 : colourTime,
+                only.empty() ? colourTime / plainTime : 0.0, (unsigned long long)digest);
+    std::fflush(stdout);
   }
   return 0;
 } catch (const std::exception& e) {
