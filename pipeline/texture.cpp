@@ -48,6 +48,7 @@ namespace {
 
 // The texel index of coordinate t (in texels, centres at i + 1/2) under a wrap mode.
 int wrapTexel(int64_t i, int size, WrapMode mode) {
+  if (i >= 0 && i < size) return int(i);  // what every mode gives inside, without a division
   switch (mode) {
     case WrapMode::Clamp:
       return int(std::clamp<int64_t>(i, 0, size - 1));

@@ -30,7 +30,7 @@ TriangleColour::TriangleColour(const Vec3 v[3], const SurfaceColour& colour,
   det_ = e1_[u_] * e2_[w_] - e1_[w_] * e2_[u_];
 }
 
-std::array<double, 3> TriangleColour::barycentric(const Vec3& x) const {
+inline std::array<double, 3> TriangleColour::barycentric(const Vec3& x) const {
   if (det_ == 0) return {1.0 / 3, 1.0 / 3, 1.0 / 3};
   const double du = x[u_] - v0_[u_], dw = x[w_] - v0_[w_];
   const double b1 = std::clamp((du * e2_[w_] - dw * e2_[u_]) / det_, 0.0, 1.0);
@@ -38,8 +38,7 @@ std::array<double, 3> TriangleColour::barycentric(const Vec3& x) const {
   return {1 - b1 - b2, b1, b2};
 }
 
-LinearRgb TriangleColour::at(const Vec3& x, double level) const {
-  const std::array<double, 3> b = barycentric(x);
+inline LinearRgb TriangleColour::colourAt(const std::array<double, 3>& b, double level) const {
   LinearRgb c{};
   for (int k = 0; k < 3; ++k)
     c[size_t(k)] = float(b[0] * colour_.corner[0][size_t(k)] + b[1] * colour_.corner[1][size_t(k)] +
@@ -51,27 +50,59 @@ LinearRgb TriangleColour::at(const Vec3& x, double level) const {
   return {c[0] * t[0], c[1] * t[1], c[2] * t[2]};
 }
 
-void TriangleColour::integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2, double area,
-                                       std::array<double, 3>& integral) const {
+LinearRgb TriangleColour::at(const Vec3& x, double level) const {
+  return colourAt(barycentric(x), level);
+}
+
+inline std::array<double, 2> TriangleColour::texelsBetween(const std::array<double, 3>& ba,
+                                                           const std::array<double, 3>& bb) const {
+  double du = 0, dv = 0;
+  for (int k = 0; k < 3; ++k)
+    du += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][0],
+        dv += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][1];
+  return {du * texture_->width(), dv * texture_->height()};
+}
+
+namespace {
+
+// max(hypot(e[0]), hypot(e[1]), hypot(e[2])) with one hypot where one edge
+// is clearly the longest: its square then exceeds the others' by far more
+// than hypot's error (under an ulp) and the squares' roundings, so its
+// hypot is the largest; near ties (and infinities) take all three.
+double longestEdge(const std::array<double, 2> e[3]) {
+  double square[3];
+  int longest = 0;
+  for (int i = 0; i < 3; ++i) {
+    square[i] = e[i][0] * e[i][0] + e[i][1] * e[i][1];
+    if (square[i] > square[longest]) longest = i;
+  }
+  bool clear = true;
+  for (int i = 0; i < 3; ++i)
+    if (i != longest && !(square[longest] > square[i] * (1 + 1e-9))) clear = false;
+  if (clear) return std::hypot(e[longest][0], e[longest][1]);
+  return std::max(
+      {std::hypot(e[0][0], e[0][1]), std::hypot(e[1][0], e[1][1]), std::hypot(e[2][0], e[2][1])});
+}
+
+}  // namespace
+
+inline void TriangleColour::integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2,
+                                              double area, std::array<double, 3>& integral) const {
   if (!texture_) {
     // The colour is linear over the triangle: exact at the centroid.
-    const LinearRgb c = at(scale(add(add(p0, p1), p2), 1.0 / 3), 0);
+    const LinearRgb c = colourAt(barycentric(scale(add(add(p0, p1), p2), 1.0 / 3)), 0);
     for (int k = 0; k < 3; ++k) integral[size_t(k)] += area * c[size_t(k)];
     return;
   }
   // Its longest edge in texels sets the samples (n per edge, n^2 in all) and
   // the level, whose texels are about as far apart as the samples.
-  auto texels = [&](const Vec3& a, const Vec3& b) {
-    const std::array<double, 3> ba = barycentric(a), bb = barycentric(b);
-    double du = 0, dv = 0;
-    for (int k = 0; k < 3; ++k)
-      du += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][0],
-          dv += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][1];
-    return std::hypot(du * texture_->width(), dv * texture_->height());
-  };
-  const double longest = std::max({texels(p0, p1), texels(p1, p2), texels(p2, p0)});
+  const std::array<double, 3> b0 = barycentric(p0), b1 = barycentric(p1), b2 = barycentric(p2);
+  const std::array<double, 2> edges[3] = {texelsBetween(b0, b1), texelsBetween(b1, b2),
+                                          texelsBetween(b2, b0)};
+  const double longest = longestEdge(edges);
   const int n = int(std::clamp(std::ceil(longest), 1.0, double(kMaxSamplesPerEdge)));
-  const double level = std::max(0.0, std::log2(longest / n));
+  // log2(longest / n) <= 0 when longest <= n: level 0 without the logarithm.
+  const double level = longest <= n ? 0.0 : std::max(0.0, std::log2(longest / n));
   // The centroids of the n^2 equal triangles of the barycentric grid.
   const Vec3 a = scale(sub(p1, p0), 1.0 / n), b = scale(sub(p2, p0), 1.0 / n);
   std::array<double, 3> sum{};
@@ -79,7 +110,7 @@ void TriangleColour::integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec
     for (int j = 0; i + j < n; ++j)
       for (int up = 0; up < (i + j + 1 < n ? 2 : 1); ++up) {
         const double ci = i + (up ? 2.0 / 3 : 1.0 / 3), cj = j + (up ? 2.0 / 3 : 1.0 / 3);
-        const LinearRgb c = at(add(p0, add(scale(a, ci), scale(b, cj))), level);
+        const LinearRgb c = colourAt(barycentric(add(p0, add(scale(a, ci), scale(b, cj)))), level);
         for (int k = 0; k < 3; ++k) sum[size_t(k)] += c[size_t(k)];
       }
   for (int k = 0; k < 3; ++k) integral[size_t(k)] += area * sum[size_t(k)] / double(n * n);
@@ -98,12 +129,12 @@ void TriangleColour::integrate(const Vec3* p, int count, double& area,
   if (area > 0 || count == 0) return;
   Vec3 mean{0, 0, 0};
   for (int i = 0; i < count; ++i) mean = add(mean, p[i]);
-  const LinearRgb c = at(scale(mean, 1.0 / count), 0);
+  const LinearRgb c = colourAt(barycentric(scale(mean, 1.0 / count)), 0);
   integral = {c[0], c[1], c[2]};
 }
 
 ColourSums::ColourSums(int depth) : depth_(depth) {
-  const int keyBits = 3 * std::clamp(depth, 0, kMaxDepth);
+  const int keyBits = 3 * std::clamp(depth - 2, 0, kMaxDepth - 2);  // of a brick key
   const int bucketBits = std::min(kMaxBucketBits, keyBits);
   bucketShift_ = keyBits - bucketBits;
   bucketCount_ = size_t{1} << bucketBits;
@@ -116,24 +147,19 @@ void ColourSums::allocate() {
 
 uint64_t ColourSums::bytes() const {
   uint64_t total = cache_.capacity() * sizeof(Line);
-  for (const std::vector<ColourSum>& bucket : buckets_)
-    total += bucket.capacity() * sizeof(ColourSum);
+  for (const Bucket& bucket : buckets_)
+    total +=
+        bucket.bricks.capacity() * sizeof(EvictedBrick) + bucket.slots.capacity() * sizeof(Slot);
   return total;
 }
 
 void ColourSums::evict(const Line& line) {
-  const uint64_t base = line.brick << 6;
-  for (uint64_t mask = line.mask; mask != 0; mask &= mask - 1) {
-    const int bit = std::countr_zero(mask);
-    const Slot& slot = line.slots[bit];
-    ColourSum s;
-    s.key = base | uint64_t(bit);
-    s.weight = slot.weight;
-    for (int k = 0; k < 3; ++k) s.rgb[k] = slot.rgb[k];
-    buckets_[s.key >> bucketShift_].push_back(s);
-  }
+  Bucket& bucket = buckets_[line.brick >> bucketShift_];
+  bucket.bricks.push_back({line.brick, line.mask, bucket.slots.size()});
+  for (uint64_t mask = line.mask; mask != 0; mask &= mask - 1)
+    bucket.slots.push_back(line.slots[std::countr_zero(mask)]);
   logged_ += size_t(std::popcount(line.mask));
-  // The same voxel evicted many times (a fine mesh): keep about twice the voxels.
+  // The same voxels evicted many times (a fine mesh): keep about twice the voxels.
   if (logged_ >= nextCompaction_) {
     compact();
     nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
@@ -148,32 +174,44 @@ void ColourSums::flushCache() {
     }
 }
 
-namespace {
-
-// Sorts sums by key and adds up those of one key.
-void reduce(std::vector<ColourSum>& sums) {
-  std::sort(sums.begin(), sums.end(),
-            [](const ColourSum& a, const ColourSum& b) { return a.key < b.key; });
-  size_t out = 0;
-  for (size_t i = 0; i < sums.size(); ++i) {
-    if (out > 0 && sums[out - 1].key == sums[i].key) {
-      ColourSum& into = sums[out - 1];
-      into.weight += sums[i].weight;
-      for (int k = 0; k < 3; ++k) into.rgb[k] += sums[i].rgb[k];
-    } else {
-      sums[out++] = sums[i];
+template <typename Emit>
+void ColourSums::reduce(Bucket& bucket, Emit&& emit) {
+  std::sort(bucket.bricks.begin(), bucket.bricks.end(),
+            [](const EvictedBrick& a, const EvictedBrick& b) { return a.brick < b.brick; });
+  const std::vector<EvictedBrick>& bricks = bucket.bricks;
+  for (size_t first = 0, last; first < bricks.size(); first = last) {
+    uint64_t mask = 0;
+    for (last = first; last < bricks.size() && bricks[last].brick == bricks[first].brick; ++last)
+      mask |= bricks[last].mask;
+    // The voxels in key order, each summed over the evictions that hold it.
+    for (uint64_t left = mask; left != 0; left &= left - 1) {
+      const int bit = std::countr_zero(left);
+      const uint64_t below = (uint64_t{1} << bit) - 1;
+      Slot sum{0, {0, 0, 0}};
+      for (size_t e = first; e < last; ++e) {
+        if (!(bricks[e].mask >> bit & 1)) continue;
+        const Slot& slot =
+            bucket.slots[bricks[e].firstSlot + size_t(std::popcount(bricks[e].mask & below))];
+        sum.weight += slot.weight;
+        for (int k = 0; k < 3; ++k) sum.rgb[k] += slot.rgb[k];
+      }
+      emit(bricks[first].brick, mask, bit, sum);
     }
   }
-  sums.resize(out);
 }
-
-}  // namespace
 
 void ColourSums::compact() {
   logged_ = 0;
-  for (std::vector<ColourSum>& bucket : buckets_) {
-    reduce(bucket);
-    logged_ += bucket.size();
+  for (Bucket& bucket : buckets_) {
+    Bucket reduced;
+    reduce(bucket, [&](uint64_t brick, uint64_t mask, int bit, const Slot& sum) {
+      if (reduced.bricks.empty() || reduced.bricks.back().brick != brick)
+        reduced.bricks.push_back({brick, mask, reduced.slots.size()});
+      reduced.slots.push_back(sum);
+      (void)bit;
+    });
+    logged_ += reduced.slots.size();
+    bucket = std::move(reduced);
   }
 }
 
@@ -190,17 +228,23 @@ std::vector<ColourSum> ColourSums::takeSortedUnion(std::vector<ColourSums*> part
   }
   std::vector<ColourSum> all;
   all.reserve(total);
-  std::vector<ColourSum> bucket;
+  Bucket gathered;
   for (size_t b = 0; b < parts.front()->bucketCount_; ++b) {
-    bucket.clear();
+    gathered.bricks.clear();
+    gathered.slots.clear();
     for (ColourSums* part : parts) {
       if (part->buckets_.empty()) continue;  // never added to
-      std::vector<ColourSum>& from = part->buckets_[b];
-      bucket.insert(bucket.end(), from.begin(), from.end());
+      Bucket& from = part->buckets_[b];
+      for (EvictedBrick brick : from.bricks) {
+        brick.firstSlot += gathered.slots.size();
+        gathered.bricks.push_back(brick);
+      }
+      gathered.slots.insert(gathered.slots.end(), from.slots.begin(), from.slots.end());
       from = {};
     }
-    reduce(bucket);
-    all.insert(all.end(), bucket.begin(), bucket.end());
+    reduce(gathered, [&](uint64_t brick, uint64_t, int bit, const Slot& sum) {
+      all.push_back({brick << 6 | uint64_t(bit), sum.weight, {sum.rgb[0], sum.rgb[1], sum.rgb[2]}});
+    });
   }
   for (ColourSums* part : parts) *part = ColourSums(part->depth_);
   return all;

@@ -48,9 +48,14 @@ class TriangleColour {
   LinearRgb at(const Vec3& x, double level) const;
 
  private:
-  std::array<double, 3> barycentric(const Vec3& x) const;
-  void integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2, double area,
-                         std::array<double, 3>& integral) const;
+  // Inlined into integrate (the per-piece path; `at` is for callers outside).
+  [[gnu::always_inline]] std::array<double, 3> barycentric(const Vec3& x) const;
+  [[gnu::always_inline]] LinearRgb colourAt(const std::array<double, 3>& b, double level) const;
+  // The texture coordinates' difference between two points, in texels.
+  [[gnu::always_inline]] std::array<double, 2> texelsBetween(const std::array<double, 3>& ba,
+                                                             const std::array<double, 3>& bb) const;
+  [[gnu::always_inline]] void integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2,
+                                                double area, std::array<double, 3>& integral) const;
 
   Vec3 v0_, e1_, e2_;
   int u_ = 0, w_ = 1;  // the two axes the triangle is projected onto for barycentrics
@@ -62,9 +67,10 @@ class TriangleColour {
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
 // and reduced (one per voxel). As in BrickMap, sums go to a small
 // direct-mapped cache of whole bricks (4^3 voxels' sums); a brick leaves it,
-// when another needs its line, as one record per voxel appended to a bucket
-// chosen by the key's top bits, and the buckets are sorted and reduced each
-// on its own (in cache) when they have doubled and at the end. Integer sums:
+// when another needs its line, appended (its key, mask and used slots) to a
+// bucket chosen by the key's top bits, and each bucket's bricks are sorted
+// and merged on their own (in cache) when the buckets have doubled and at
+// the end: a sort of bricks, not of voxels. Integer sums:
 // the result does not depend on the order of the adds or the evictions.
 class ColourSums {
  public:
@@ -114,18 +120,32 @@ class ColourSums {
   static constexpr size_t kCacheLines = 256;  // 516 KiB
   static constexpr int kMaxBucketBits = 12;
 
+  // A brick as it left the cache: its voxels' slots in bit order from firstSlot.
+  struct EvictedBrick {
+    uint64_t brick, mask;
+    size_t firstSlot;
+  };
+  struct Bucket {
+    std::vector<EvictedBrick> bricks;
+    std::vector<Slot> slots;
+  };
+
   [[gnu::noinline, gnu::cold]] void allocate();
   [[gnu::noinline, gnu::cold]] void evict(const Line& line);
   void flushCache();
   void compact();
+  // Sorts the bucket's bricks and calls emit(brick, mask, bit, sum) for each
+  // voxel in key order with its sums over every eviction (mask: the brick's).
+  template <typename Emit>
+  static void reduce(Bucket& bucket, Emit&& emit);
 
   std::vector<Line> cache_;
   int depth_;
-  int bucketShift_;  // a voxel's bucket is key >> bucketShift_
+  int bucketShift_;  // a brick's bucket is its key >> bucketShift_
   size_t bucketCount_;
-  std::vector<std::vector<ColourSum>> buckets_;  // empty, or bucketCount_ of them
-  size_t logged_ = 0;  // records in all buckets
-  size_t nextCompaction_ = size_t{1} << 22;
+  std::vector<Bucket> buckets_;  // empty, or bucketCount_ of them
+  size_t logged_ = 0;            // slots in all buckets
+  size_t nextCompaction_ = size_t{1} << 16;
 };
 
 // The mean linear colour of summed pieces, in units of 1/65535.

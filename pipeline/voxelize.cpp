@@ -521,26 +521,50 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
   if (loop.empty()) return;
   const TriangleColour surface(v, colour, *textures_);
-  PolygonOf<3> whole;
+  Polygon whole;
   whole.size = 3;
   for (int k = 0; k < 3; ++k) whole.p[k] = v[k];
+  // A polygon inside a slab is its own clip (every vertex kept, none added):
+  // it is used as it is, which changes no piece.
+  auto extent = [](const Polygon& poly, int axis, double& lo, double& hi) {
+    lo = hi = poly.p[0][axis];
+    for (int i = 1; i < poly.size; ++i)
+      lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
+  };
+  double xLo, xHi;
+  extent(whole, 0, xLo, xHi);
   double area;
   std::array<double, 3> integral;
+  Polygon row, column;
   for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
-    const Polygon row = clipToSlab(whole, 0, double(x), double(x + 1));
-    if (row.size == 0) continue;
+    const bool rowWhole = xLo >= double(x) && xHi <= double(x + 1);
+    if (!rowWhole) row = clipToSlab(whole, 0, double(x), double(x + 1));
+    const Polygon& rowPiece = rowWhole ? whole : row;
+    if (rowPiece.size == 0) continue;
     int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
-    cellsOfPolygon(row, 1, 0.0, yFirst, yLast);
+    cellsOfPolygon(rowPiece, 1, 0.0, yFirst, yLast);
+    double yLo, yHi;
+    extent(rowPiece, 1, yLo, yHi);
     for (int64_t y = yFirst; y <= yLast; ++y) {
-      const Polygon column = clipToSlab(row, 1, double(y), double(y + 1));
-      if (column.size == 0) continue;
+      const bool columnWhole = yLo >= double(y) && yHi <= double(y + 1);
+      if (!columnWhole) column = clipToSlab(rowPiece, 1, double(y), double(y + 1));
+      const Polygon& columnPiece = columnWhole ? rowPiece : column;
+      if (columnPiece.size == 0) continue;
       int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
-      cellsOfPolygon(column, 2, 0.0, zFirst, zLast);
+      cellsOfPolygon(columnPiece, 2, 0.0, zFirst, zLast);
+      double zLo, zHi;
+      extent(columnPiece, 2, zLo, zHi);
+      const uint64_t columnKey = mortonEncode({uint32_t(x), uint32_t(y), 0});
       for (int64_t z = zFirst; z <= zLast; ++z) {
-        const PolygonOf<192> piece = clipToSlab<192>(column, 2, double(z), double(z + 1));
-        if (piece.size == 0) continue;
-        surface.integrate(piece.p, piece.size, area, integral);
-        colourSums_.add(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}), area, integral);
+        const uint64_t key = columnKey | mortonEncode({0, 0, uint32_t(z)});
+        if (zLo >= double(z) && zHi <= double(z + 1)) {
+          surface.integrate(columnPiece.p, columnPiece.size, area, integral);
+        } else {
+          const PolygonOf<192> piece = clipToSlab<192>(columnPiece, 2, double(z), double(z + 1));
+          if (piece.size == 0) continue;
+          surface.integrate(piece.p, piece.size, area, integral);
+        }
+        colourSums_.add(key, area, integral);
       }
     }
   }
