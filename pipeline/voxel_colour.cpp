@@ -155,10 +155,11 @@ uint64_t ColourSums::bytes() const {
 
 void ColourSums::evict(const Line& line) {
   Bucket& bucket = buckets_[line.brick >> bucketShift_];
-  bucket.bricks.push_back({line.brick, line.mask, bucket.slots.size()});
+  const size_t before = bucket.slots.size();
+  bucket.bricks.push_back({line.brick, line.mask, before});
   for (uint64_t mask = line.mask; mask != 0; mask &= mask - 1)
     bucket.slots.push_back(line.slots[std::countr_zero(mask)]);
-  logged_ += size_t(std::popcount(line.mask));
+  logged_ += bucket.slots.size() - before;
   // The same voxels evicted many times (a fine mesh): keep about twice the voxels.
   if (logged_ >= nextCompaction_) {
     compact();
@@ -183,6 +184,12 @@ void ColourSums::reduce(Bucket& bucket, Emit&& emit) {
     uint64_t mask = 0;
     for (last = first; last < bricks.size() && bricks[last].brick == bricks[first].brick; ++last)
       mask |= bricks[last].mask;
+    if (last == first + 1) {  // evicted once (most bricks): its slots are the sums, in order
+      const Slot* slot = &bucket.slots[bricks[first].firstSlot];
+      for (uint64_t left = mask; left != 0; left &= left - 1)
+        emit(bricks[first].brick, mask, std::countr_zero(left), *slot++);
+      continue;
+    }
     // The voxels in key order, each summed over the evictions that hold it.
     for (uint64_t left = mask; left != 0; left &= left - 1) {
       const int bit = std::countr_zero(left);
@@ -202,16 +209,21 @@ void ColourSums::reduce(Bucket& bucket, Emit&& emit) {
 
 void ColourSums::compact() {
   logged_ = 0;
+  Bucket reduced;  // its vectors go round the buckets: no allocation once they have grown
   for (Bucket& bucket : buckets_) {
-    Bucket reduced;
-    reduce(bucket, [&](uint64_t brick, uint64_t mask, int bit, const Slot& sum) {
+    if (bucket.bricks.size() < 2) {
+      logged_ += bucket.slots.size();
+      continue;
+    }
+    reduced.bricks.clear();
+    reduced.slots.clear();
+    reduce(bucket, [&](uint64_t brick, uint64_t mask, int, const Slot& sum) {
       if (reduced.bricks.empty() || reduced.bricks.back().brick != brick)
         reduced.bricks.push_back({brick, mask, reduced.slots.size()});
       reduced.slots.push_back(sum);
-      (void)bit;
     });
     logged_ += reduced.slots.size();
-    bucket = std::move(reduced);
+    std::swap(bucket, reduced);
   }
 }
 

@@ -145,7 +145,7 @@ class ColourSums {
   size_t bucketCount_;
   std::vector<Bucket> buckets_;  // empty, or bucketCount_ of them
   size_t logged_ = 0;            // slots in all buckets
-  size_t nextCompaction_ = size_t{1} << 16;
+  size_t nextCompaction_ = size_t{1} << 20;  // 32 MiB of slots
 };
 
 // The mean linear colour of summed pieces, in units of 1/65535.

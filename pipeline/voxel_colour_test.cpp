@@ -252,7 +252,8 @@ TEST(VoxelColour, TheSampleScansKeepTheirSumsExactly) {
   };
   const Case cases[] = {
       {"lee-perry-smith/LeePerrySmith.obj", 8, 185279, 0xae5bb1f3aa386418ULL},
-      {"lee-perry-smith/LeePerrySmith.ply", 8, 185280, 0x52858d8976490c12ULL},
+      // Depth 10: 3 M voxels, more than a compaction of the buckets waits for.
+      {"lee-perry-smith/LeePerrySmith.ply", 10, 2972482, 0xe5fc0ffad5436824ULL},
       {"avocado/Avocado_lite.obj", 8, 130767, 0xefc3b0c8c1d71294ULL},
       {"avocado/Avocado_lite.ply", 8, 130767, 0x20eab99d996b9358ULL},
       {"avocado/Avocado_lite.gltf", 6, 8116, 0x46ffc0511b52d0c7ULL},

@@ -364,12 +364,13 @@ struct PolygonOf {
 };
 using Polygon = PolygonOf<48>;
 
-// The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice).
+// The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice),
+// written into `out` (a polygon of the caller's: no copy of a whole one).
 // In double: each point it computes lies within a few ulps of the exact one,
 // so slab bounds enlarged by far more than that lose no point of the slab.
-template <int Out = 48, int In>
-PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double hi) {
-  PolygonOf<Out> half, out;
+template <int Out, int In>
+void clipToSlabInto(const PolygonOf<In>& in, int axis, double lo, double hi, PolygonOf<Out>& out) {
+  PolygonOf<Out> half;
   auto clip = [axis](const auto& from, auto& to, double bound, double side) {
     to.size = 0;
     if (from.size == 0) return;
@@ -381,16 +382,20 @@ PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double h
       if (dp >= 0) to.p[to.size++] = p;
       if ((dp < 0) != (dq < 0)) {
         const double t = std::clamp((bound - p[axis]) / (q[axis] - p[axis]), 0.0, 1.0);
-        Vec3 x;
-        for (int k = 0; k < 3; ++k) x[k] = p[k] + t * (q[k] - p[k]);
-        x[axis] = bound;
-        to.p[to.size++] = x;
+        Vec3& x = to.p[to.size++];
+        for (int k = 0; k < 3; ++k) x[k] = k == axis ? bound : p[k] + t * (q[k] - p[k]);
       }
       dp = dq;
     }
   };
   clip(in, half, lo, 1.0);
   clip(half, out, hi, -1.0);
+}
+
+template <int Out = 48, int In>
+PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double hi) {
+  PolygonOf<Out> out;
+  clipToSlabInto(in, axis, lo, hi, out);
   return out;
 }
 
@@ -536,9 +541,10 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   double area;
   std::array<double, 3> integral;
   Polygon row, column;
+  PolygonOf<192> piece;
   for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
     const bool rowWhole = xLo >= double(x) && xHi <= double(x + 1);
-    if (!rowWhole) row = clipToSlab(whole, 0, double(x), double(x + 1));
+    if (!rowWhole) clipToSlabInto(whole, 0, double(x), double(x + 1), row);
     const Polygon& rowPiece = rowWhole ? whole : row;
     if (rowPiece.size == 0) continue;
     int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
@@ -547,7 +553,7 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
     extent(rowPiece, 1, yLo, yHi);
     for (int64_t y = yFirst; y <= yLast; ++y) {
       const bool columnWhole = yLo >= double(y) && yHi <= double(y + 1);
-      if (!columnWhole) column = clipToSlab(rowPiece, 1, double(y), double(y + 1));
+      if (!columnWhole) clipToSlabInto(rowPiece, 1, double(y), double(y + 1), column);
       const Polygon& columnPiece = columnWhole ? rowPiece : column;
       if (columnPiece.size == 0) continue;
       int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
@@ -560,7 +566,7 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
         if (zLo >= double(z) && zHi <= double(z + 1)) {
           surface.integrate(columnPiece.p, columnPiece.size, area, integral);
         } else {
-          const PolygonOf<192> piece = clipToSlab<192>(columnPiece, 2, double(z), double(z + 1));
+          clipToSlabInto(columnPiece, 2, double(z), double(z + 1), piece);
           if (piece.size == 0) continue;
           surface.integrate(piece.p, piece.size, area, integral);
         }
