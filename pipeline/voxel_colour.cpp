@@ -281,26 +281,4 @@ uint64_t colourSumsDigest(const std::vector<ColourSum>& sums) {
   return h;
 }
 
-WholeColouredMesh readWholeColouredMesh(const std::string& path) {
-  ReadOptions options;
-  options.colour = true;
-  auto stream = openTriangleStream(path, options);
-  WholeColouredMesh mesh;
-  std::vector<Triangle> part;
-  while (stream->next(part, 4096) > 0) {
-    if (!stream->colours()) throw Error(ErrorKind::Usage, path + ": the mesh has no colour");
-    mesh.triangles.insert(mesh.triangles.end(), part.begin(), part.end());
-    mesh.colours.insert(mesh.colours.end(), stream->colours()->begin(), stream->colours()->end());
-  }
-  if (mesh.triangles.empty()) throw Error(ErrorKind::Usage, path + ": no triangles");
-  mesh.bounds = {{INFINITY, INFINITY, INFINITY}, {-INFINITY, -INFINITY, -INFINITY}};
-  for (const Triangle& t : mesh.triangles)
-    for (const Point3& p : t.v)
-      for (int a = 0; a < 3; ++a)
-        mesh.bounds.min[a] = std::min(mesh.bounds.min[a], p[a]),
-        mesh.bounds.max[a] = std::max(mesh.bounds.max[a], p[a]);
-  mesh.textures = stream->textures();
-  return mesh;
-}
-
 }  // namespace svodag

@@ -22,6 +22,9 @@ git -C "$top" archive "$old" core formats pipeline | tar -x -C "$work/old"
 flags=(-std=c++20 -O2 -fPIC)  # the build's (RelWithDebInfo is -O2 -g1; -g1 changes no instruction)
 cgal=(-DBOOST_ALL_NO_LIB -DCGAL_USE_GMPXX=1 -frounding-math)  # as CGAL::CGAL gives svodag_exact
 sources=(pipeline/voxelize.cpp pipeline/brick_map.cpp pipeline/exact_predicates.cpp core/voxel_set.cpp)
+# From the colour merge on, the voxelizer also calls the colour sums: both sides get their own.
+[ -f "$work/old/pipeline/voxel_colour.cpp" ] &&
+  sources+=(pipeline/voxel_colour.cpp pipeline/texture.cpp formats/mesh/surface_colour.cpp)
 objects=()
 compile() {  # OUTPUT SOURCE FLAGS...
   local out=$work/$1 src=$2; shift 2
@@ -39,8 +42,9 @@ for side in old new; do
 done
 compile ab_main.o "$top/bench/voxelize/ab/ab_main.cpp" -I"$top"
 wait
-# The new side's voxelizer also calls the colour sums (pipeline/voxel_colour.*),
-# which the pipeline library holds; its own copies of the files above lose to these objects.
+# An old side from before the colour merge has no colour sums of its own: the new side's
+# come from these objects, or from the pipeline library (whose copies of the files above lose
+# to these objects).
 c++ "${objects[@]}" -o "$work/voxelize_ab" -L"$build/formats" -L"$build/core" -L"$build/pipeline" \
   -Wl,-rpath,"$build/formats:$build/core:$build/pipeline" -lsvodag_pipeline -lsvodag_formats -lsvodag_core -lgmpxx -lmpfr -lgmp -pthread
 # The instructions first: a change that only moves code between files or
