@@ -144,8 +144,8 @@ class ColourSums {
   int depth_;
   int bucketShift_;  // a brick's bucket is its key >> bucketShift_
   size_t bucketCount_;
-  std::vector<Bucket> buckets_;  // empty, or bucketCount_ of them
-  size_t logged_ = 0;            // slots in all buckets
+  std::vector<Bucket> buckets_;              // empty, or bucketCount_ of them
+  size_t logged_ = 0;                        // slots in all buckets
   size_t nextCompaction_ = size_t{1} << 20;  // 32 MiB of slots
 };
 
