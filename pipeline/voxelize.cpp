@@ -364,29 +364,38 @@ struct PolygonOf {
 };
 using Polygon = PolygonOf<48>;
 
-// The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice).
+// The part of `in` with lo <= x[axis] <= hi (Sutherland-Hodgman, twice),
+// written into `out` (a polygon of the caller's: no copy of a whole one).
 // In double: each point it computes lies within a few ulps of the exact one,
 // so slab bounds enlarged by far more than that lose no point of the slab.
-template <int Out = 48, int In>
-PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double hi) {
-  PolygonOf<Out> half, out;
+template <int Out, int In>
+void clipToSlabInto(const PolygonOf<In>& in, int axis, double lo, double hi, PolygonOf<Out>& out) {
+  PolygonOf<Out> half;
   auto clip = [axis](const auto& from, auto& to, double bound, double side) {
     to.size = 0;
+    if (from.size == 0) return;
+    // Each vertex's side is computed once, and the next vertex found without a division.
+    double dp = side * (from.p[0][axis] - bound);
     for (int i = 0; i < from.size; ++i) {
-      const Vec3 &p = from.p[i], &q = from.p[(i + 1) % from.size];
-      const double dp = side * (p[axis] - bound), dq = side * (q[axis] - bound);
+      const Vec3 &p = from.p[i], &q = from.p[i + 1 < from.size ? i + 1 : 0];
+      const double dq = side * (q[axis] - bound);
       if (dp >= 0) to.p[to.size++] = p;
       if ((dp < 0) != (dq < 0)) {
         const double t = std::clamp((bound - p[axis]) / (q[axis] - p[axis]), 0.0, 1.0);
-        Vec3 x;
-        for (int k = 0; k < 3; ++k) x[k] = p[k] + t * (q[k] - p[k]);
-        x[axis] = bound;
-        to.p[to.size++] = x;
+        Vec3& x = to.p[to.size++];
+        for (int k = 0; k < 3; ++k) x[k] = k == axis ? bound : p[k] + t * (q[k] - p[k]);
       }
+      dp = dq;
     }
   };
   clip(in, half, lo, 1.0);
   clip(half, out, hi, -1.0);
+}
+
+template <int Out = 48, int In>
+PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double hi) {
+  PolygonOf<Out> out;
+  clipToSlabInto(in, axis, lo, hi, out);
   return out;
 }
 
@@ -471,7 +480,8 @@ Voxelizer::Voxelizer(const WorldTransform& transform, int depth, VoxelMode mode,
       gridSize_(int64_t{1} << depth),
       mode_(mode),
       fill_(fill),
-      bricks_(depth) {
+      bricks_(depth),
+      colourSums_(depth) {
   for (int a = 0; a < 3; ++a) window_.lo[a] = 0, window_.hi[a] = gridSize_ - 1;
   if (depth < kMinDepth || depth > kMaxDepth)
     throw Error(ErrorKind::Usage, "depth " + std::to_string(depth) + " out of range");
@@ -516,26 +526,51 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
   if (loop.empty()) return;
   const TriangleColour surface(v, colour, *textures_);
-  PolygonOf<3> whole;
+  Polygon whole;
   whole.size = 3;
   for (int k = 0; k < 3; ++k) whole.p[k] = v[k];
+  // A polygon inside a slab is its own clip (every vertex kept, none added):
+  // it is used as it is, which changes no piece.
+  auto extent = [](const Polygon& poly, int axis, double& lo, double& hi) {
+    lo = hi = poly.p[0][axis];
+    for (int i = 1; i < poly.size; ++i)
+      lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
+  };
+  double xLo, xHi;
+  extent(whole, 0, xLo, xHi);
   double area;
   std::array<double, 3> integral;
+  Polygon row, column;
+  PolygonOf<192> piece;
   for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
-    const Polygon row = clipToSlab(whole, 0, double(x), double(x + 1));
-    if (row.size == 0) continue;
+    const bool rowWhole = xLo >= double(x) && xHi <= double(x + 1);
+    if (!rowWhole) clipToSlabInto(whole, 0, double(x), double(x + 1), row);
+    const Polygon& rowPiece = rowWhole ? whole : row;
+    if (rowPiece.size == 0) continue;
     int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
-    cellsOfPolygon(row, 1, 0.0, yFirst, yLast);
+    cellsOfPolygon(rowPiece, 1, 0.0, yFirst, yLast);
+    double yLo, yHi;
+    extent(rowPiece, 1, yLo, yHi);
     for (int64_t y = yFirst; y <= yLast; ++y) {
-      const Polygon column = clipToSlab(row, 1, double(y), double(y + 1));
-      if (column.size == 0) continue;
+      const bool columnWhole = yLo >= double(y) && yHi <= double(y + 1);
+      if (!columnWhole) clipToSlabInto(rowPiece, 1, double(y), double(y + 1), column);
+      const Polygon& columnPiece = columnWhole ? rowPiece : column;
+      if (columnPiece.size == 0) continue;
       int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
-      cellsOfPolygon(column, 2, 0.0, zFirst, zLast);
+      cellsOfPolygon(columnPiece, 2, 0.0, zFirst, zLast);
+      double zLo, zHi;
+      extent(columnPiece, 2, zLo, zHi);
+      const uint64_t columnKey = mortonEncode({uint32_t(x), uint32_t(y), 0});
       for (int64_t z = zFirst; z <= zLast; ++z) {
-        const PolygonOf<192> piece = clipToSlab<192>(column, 2, double(z), double(z + 1));
-        if (piece.size == 0) continue;
-        surface.integrate(piece.p, piece.size, area, integral);
-        colourSums_.add(mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)}), area, integral);
+        const uint64_t key = columnKey | mortonEncode({0, 0, uint32_t(z)});
+        if (zLo >= double(z) && zHi <= double(z + 1)) {
+          surface.integrate(columnPiece.p, columnPiece.size, area, integral);
+        } else {
+          clipToSlabInto(columnPiece, 2, double(z), double(z + 1), piece);
+          if (piece.size == 0) continue;
+          surface.integrate(piece.p, piece.size, area, integral);
+        }
+        colourSums_.add(key, area, integral);
       }
     }
   }
