@@ -242,8 +242,7 @@ TEST(VoxelColour, TheSampleScansKeepTheirSumsExactly) {
   // the colour pass was made faster: the pieces' arithmetic is the same, so
   // not one bit of any voxel's sums may change; on one thread and on two
   // shares of alternate triangles in 8 windows.
-  const std::string root = "/work/shared/data/colour/";
-  if (!std::filesystem::exists(root)) GTEST_SKIP() << "no sample data at " << root;
+  const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   struct Case {
     std::string mesh;
     int depth;
