@@ -271,6 +271,17 @@ paths:
                         offset: {type: integer}
                         bytes: {type: integer}
                         xxh3: {type: string}
+                  attributes:
+                    type: array
+                    description: the values the file gives each octree node (docs/format.md, section 16); empty without
+                    items:
+                      type: object
+                      properties:
+                        name: {type: string, enum: [colour]}
+                        type: {type: string, enum: [rgb8]}
+                        encoding: {type: string, enum: [lossless, bounded-error]}
+                        max_error: {type: integer, description: 'the largest error of a channel, in 8-bit units (0: lossless)'}
+                        bytes: {type: integer}
                   metadata: {type: object}
         '404': {$ref: '#/components/responses/NotFound'}
         '400': {$ref: '#/components/responses/BadRequest'}

@@ -13,7 +13,10 @@
 #include "core/cpu_features.h"
 #include "core/error.h"
 #include "core/parallel.h"
+#include "formats/colour_attribute.h"
 #include "formats/encoding_layout.h"
+#include "formats/mesh/surface_colour.h"
+#include "formats/svdag.h"
 #include "render/compact_trace.h"
 #include "render/compact_tree.h"
 #include "render/slab.h"
@@ -565,13 +568,31 @@ std::unique_ptr<Tracer> makeCompactTracer(int depth,
                                                            bytes, nullptr, interleave);
 }
 
+std::optional<std::array<float, 3>> Tracer::colourAt(const RayHit& hit) const {
+  if (!colours_ || !hit.hit || hit.cubeSize < 1 || !std::has_single_bit(uint64_t(hit.cubeSize)))
+    return std::nullopt;
+  const int up = std::countr_zero(uint64_t(hit.cubeSize));  // levels above the voxels
+  const int level = colours_->depth() - up;
+  if (level < 0) return std::nullopt;
+  const VoxelCoord cell{uint32_t(hit.voxel[0] >> up), uint32_t(hit.voxel[1] >> up),
+                        uint32_t(hit.voxel[2] >> up)};
+  const std::optional<Srgb8> c = colours_->colourAt(level, cell);
+  if (!c) return std::nullopt;
+  return std::array<float, 3>{srgb8ToLinear((*c)[0]), srgb8ToLinear((*c)[1]),
+                              srgb8ToLinear((*c)[2])};
+}
+
 std::unique_ptr<Tracer> makeFileTracer(const SvdagContents& contents, DagLayout layout) {
+  std::unique_ptr<Tracer> tracer;
   if (layout == DagLayout::InPlace && !contents.compactLevels.empty())
-    return makeCompactTracer(contents.dag.depth, contents.compactLevels);
-  if (contents.dag.interior.empty())
+    tracer = makeCompactTracer(contents.dag.depth, contents.compactLevels);
+  else if (contents.dag.interior.empty())
     throw Error(ErrorKind::Internal,
                 "makeFileTracer: the compact levels were not expanded for the tracing layout");
-  return makeDagTracer(contents.dag, layout);
+  else
+    tracer = makeDagTracer(contents.dag, layout);
+  tracer->setColours(contents.colour);
+  return tracer;
 }
 
 std::unique_ptr<Tracer> makeEncodedTracer(Encoding encoding, std::span<const uint8_t> bytes,

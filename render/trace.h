@@ -25,6 +25,8 @@
 
 namespace svodag {
 
+class ColourAttribute;  // formats/colour_attribute.h
+
 struct RayHit {
   bool hit = false;
   double t = 0;                    // distance along the (unnormalized) direction
@@ -136,12 +138,14 @@ class Tracer {
       const std::array<int64_t, 3>& corner) const {
     return std::nullopt;
   }
-  // The colour (linear RGB in [0, 1]) of the voxel a primary ray hit, where
-  // the structure carries colours; nothing where it does not (no .svdag
-  // does yet). Lambert shading takes it as the surface's albedo.
-  virtual std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const {
-    return std::nullopt;
-  }
+  // The colour (linear RGB in [0, 1]) of the cell a primary ray hit (the
+  // voxel, or the cube a cone stopped at), where the structure carries
+  // colours: by default those given to setColours; nothing without.
+  // Lambert shading takes it as the surface's albedo.
+  virtual std::optional<std::array<float, 3>> colourAt(const RayHit& hit) const;
+  // The colour attribute of the file traced (formats/colour_attribute.h),
+  // which must outlive the tracer as its levels do; null: none.
+  void setColours(std::shared_ptr<const ColourAttribute> colours) { colours_ = std::move(colours); }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
   // What rays are clipped to: cubes of 1/128 of the grid (VoxelBox).
@@ -149,6 +153,9 @@ class Tracer {
   // The smallest box that holds every set voxel, what a fit camera frames
   // (found in at most the tree's nodes, not its voxels).
   virtual const VoxelBox& occupied() const = 0;
+
+ private:
+  std::shared_ptr<const ColourAttribute> colours_;
 };
 
 // InPlace traces the .svdag levels where they lie (memory-mapped: nothing

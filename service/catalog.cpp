@@ -14,6 +14,7 @@
 #include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/colour_attribute.h"
 #include "formats/svdag.h"
 #include "service/paths.h"
 
@@ -74,6 +75,15 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
                       {"bytes", c.dag.leaves.size_bytes()},
                       {"nodes", c.dag.leaves.size()},
                       {"xxh3", hex64(c.levelChecksums.back())}});
+  // The attributes (docs/format.md, section 16): today colour alone.
+  nlohmann::json attributes = nlohmann::json::array();
+  if (c.colour)
+    attributes.push_back(
+        {{"name", "colour"},
+         {"type", "rgb8"},
+         {"encoding", c.colour->encoding() == colourfile::kLossless ? "lossless" : "bounded-error"},
+         {"max_error", c.colour->maxError()},
+         {"bytes", c.colour->bytes()}});
   const nlohmann::json meta = {
       {"id", id},
       {"bytes", info.bytes},
@@ -85,6 +95,7 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
         {"voxel_size", c.transform.voxelSize},
         {"encoding", c.symmetryGroup ? "compact" : "plain"}}},
       {"levels", levels},
+      {"attributes", attributes},
       {"metadata", metadata},
   };
   info.metaJson = meta.dump();

@@ -44,6 +44,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/compact_trace_test.cpp
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
+  ${PROJECT_SOURCE_DIR}/render/colour_render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
   ${PROJECT_SOURCE_DIR}/service/child_output_test.cpp
