@@ -114,7 +114,12 @@ struct EncodingChoice {
   int symmetry = 48;           // 8 or 48, for compact
 };
 
-int runBuild(const BuildOptions& build, const EncodingChoice& encoding) {
+// BuildOptions::symmetry: 0 for plain levels, else the group's size.
+int symmetryOf(const EncodingChoice& encoding) {
+  return encoding.name == "plain" ? 0 : encoding.symmetry;
+}
+
+int runBuild(const BuildOptions& build) {
   // An interrupted build has no output yet (it is written atomically), so
   // its rerun gets past this; one killed after the rename, before it
   // cleaned up, finds its output finished.
@@ -134,17 +139,12 @@ int runBuild(const BuildOptions& build, const EncodingChoice& encoding) {
   }
   const BuildReport r = svodag::build(build);
   printReport(build, r);
-  if (encoding.name != "plain") {
-    writeEncoded(build.output, build.output, encoding.name, encoding.symmetry);
-    std::fprintf(stderr, "%s: rewritten with compact levels, %llu bytes\n", build.output.c_str(),
-                 static_cast<unsigned long long>(std::filesystem::file_size(build.output)));
-  }
   return r.skippedInputs.empty() ? 0 : kSomeInputsLeftOut;
 }
 
 // --each: one build per input; a failed input is reported at the end and
 // the others go on (unless --strict).
-int runBuildEach(const BuildOptions& batch, const EncodingChoice& encoding) {
+int runBuildEach(const BuildOptions& batch) {
   std::filesystem::create_directories(batch.output);
   std::vector<std::string> failures;
   int worst = 0;
@@ -158,7 +158,7 @@ int runBuildEach(const BuildOptions& batch, const EncodingChoice& encoding) {
       one.workDir =
           (std::filesystem::path(batch.workDir) / std::filesystem::path(input).stem()).string();
     try {
-      runBuild(one, encoding);
+      runBuild(one);
     } catch (const Error& e) {
       if (batch.strict || e.kind() == ErrorKind::Cancelled)
         throw;  // a cancel stops the batch, not one input
@@ -298,6 +298,7 @@ int main(int argc, char** argv) {
   convertCmd->add_option("-o,--output", out, "the .ply file, or the .svdag file")->required();
   convertCmd->add_flag("-f,--force", force, "replace the output if it exists");
   addEncodingOptions(convertCmd);
+  addEncodingOptions(mergeCmd);
 
   if (const std::optional<int> stop = parseCommandLine(app, argc, argv)) return *stop;
 
@@ -313,7 +314,8 @@ int main(int argc, char** argv) {
       if (build.progress.empty()) build.progress = ::isatty(2) ? "human" : "none";
       build.force = force;
       if (!maxDisk.empty()) build.maxDisk = parseByteSize(maxDisk, "--max-disk");
-      return each ? runBuildEach(build, encoding) : runBuild(build, encoding);
+      build.symmetry = symmetryOf(encoding);
+      return each ? runBuildEach(build) : runBuild(build);
     }
     if (*planCmd) {
       if (!memory.empty()) build.memoryBudget = parseMemoryBudget(memory, "--memory");
@@ -353,6 +355,7 @@ int main(int argc, char** argv) {
     if (*mergeCmd) {
       refuseToReplace(mergePlan.output, force);
       mergePlan.force = force;
+      mergePlan.symmetry = symmetryOf(encoding);
       if (!memory.empty()) mergePlan.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = mergePlanned(mergePlan);
       std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n",

@@ -85,9 +85,7 @@ uint8_t normalizedTransform(int t, uint64_t stabilizer) {
   return uint8_t(best);
 }
 
-// An interior node as compared: child mask, then child << 8 | transform in
-// octant order, zero-padded (equal masks imply equal lengths).
-using NodeKey = std::array<uint64_t, 9>;
+using NodeKey = SymNodeKey;
 
 NodeKey keyOf(uint8_t mask, const SymChild* kids) {
   NodeKey key{};
@@ -99,7 +97,7 @@ NodeKey keyOf(uint8_t mask, const SymChild* kids) {
 
 // The node t(node), its references normalized against `stabBelow`.
 NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
-                       const std::vector<uint64_t>& stabBelow) {
+                       std::span<const uint64_t> stabBelow) {
   const Tables& tab = tables();
   std::array<uint64_t, 8> at{};
   uint32_t newMask = 0;
@@ -163,7 +161,7 @@ uint64_t allOf(int groupSize) {
 
 // The transforms under which `mask` becomes the least mask: the only ones
 // that can give a node's least image (the mask is compared first).
-uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
+uint64_t leastMaskTransformsOf(int groupSize, uint8_t mask) {
   const Tables& tab = tables();
   uint8_t least = 0xff;
   uint64_t out = 0;
@@ -173,6 +171,20 @@ uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
     if (m == least) out |= uint64_t{1} << g;
   }
   return out;
+}
+
+// The same, from a table per group: every node of a reduction asks.
+uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
+  using Table = std::array<uint64_t, 256>;
+  static const std::array<Table, 2> table = [] {
+    std::array<Table, 2> out{};
+    for (int m = 0; m < 256; ++m) {
+      out[0][m] = leastMaskTransformsOf(int(SymmetryGroup::Reflections), uint8_t(m));
+      out[1][m] = leastMaskTransformsOf(int(SymmetryGroup::Full), uint8_t(m));
+    }
+    return out;
+  }();
+  return table[groupSize == int(SymmetryGroup::Full)][mask];
 }
 
 // Indices 0..n-1 of `keys` grouped by equal key, groups ascending: the
@@ -288,8 +300,21 @@ int composeTransforms(int a, int b) { return tables().compose[a][b]; }
 
 int inverseTransform(int t) { return tables().inverse[t]; }
 
+LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
+  const auto c =
+      classOf<uint64_t>(allOf(groupSize(group)), [&](int g) { return transformBrick(g, mask); });
+  return {c.representative, c.transform, c.stabilizer};
+}
+
+NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
+                      std::span<const uint64_t> stabBelow) {
+  const auto c = classOf<NodeKey>(leastMaskTransforms(groupSize(group), mask), [&](int g) {
+    return transformedKey(g, mask, kids, stabBelow);
+  });
+  return {c.representative, c.transform, c.stabilizer};
+}
+
 SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
-  const int G = groupSize(group);
   SymDag out;
   out.depth = dag.depth;
   out.group = group;
@@ -302,15 +327,19 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
   {
     std::vector<uint64_t> reps(dag.leaves.size());
     std::vector<uint8_t> transforms(dag.leaves.size());
+    std::vector<uint64_t> stabs(dag.leaves.size());
     for (size_t i = 0; i < dag.leaves.size(); ++i) {
-      const uint64_t m = dag.leaves[i];
-      auto c = classOf<uint64_t>(allOf(G), [&](int g) { return transformBrick(g, m); });
+      const LeafClass c = classOfLeaf(group, dag.leaves[i]);
       reps[i] = c.representative;
       transforms[i] = c.transform;
+      stabs[i] = c.stabilizer;
     }
     const std::vector<uint32_t> rank = rankDistinct(reps, out.leaves);
-    for (size_t i = 0; i < reps.size(); ++i) below[i] = {rank[i], transforms[i]};
-    for (uint64_t m : out.leaves) stabBelow.push_back(brickStabilizer(G, m));
+    stabBelow.assign(out.leaves.size(), 0);
+    for (size_t i = 0; i < reps.size(); ++i) {
+      below[i] = {rank[i], transforms[i]};
+      stabBelow[rank[i]] = stabs[i];
+    }
   }
 
   for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
@@ -323,8 +352,7 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
       const uint8_t mask = uint8_t(childMaskOf(words[at]));
       const int n = std::popcount(mask);
       for (int c = 0; c < n; ++c) kids[c] = below[words[at + 1 + c]];
-      auto cls = classOf<NodeKey>(leastMaskTransforms(G, mask),
-                                  [&](int g) { return transformedKey(g, mask, kids, stabBelow); });
+      const NodeClass cls = classOfNode(group, mask, kids, stabBelow);
       reps.push_back(cls.representative);
       transforms.push_back(cls.transform);
       stabs.push_back(cls.stabilizer);

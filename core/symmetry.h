@@ -17,6 +17,7 @@
 // every transform the least of those that give the same subtree (a node that
 // is its own mirror image can be reached by several). So the reduced DAG, and
 // every byte encoded from it, depends only on the voxel set and the group.
+#include <array>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -71,6 +72,29 @@ struct SymDag {
 
 // The canonical reduction of a canonical plain DAG (not empty) under `group`.
 SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group);
+
+// One node's place in its class, the step symmetricDagOf takes for every
+// plain node (and the out-of-core build, pipeline/compact_stage.h, level by
+// level): the least image (the stored node), the least transform that maps
+// it back onto the node, and the least image's stabilizer (a bit per transform).
+struct LeafClass {
+  uint64_t representative = 0;
+  uint8_t transform = 0;
+  uint64_t stabilizer = 0;
+};
+LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask);
+// An interior node as compared: child mask, then child << 8 | transform per
+// child in octant order, zero-padded (equal masks imply equal lengths).
+using SymNodeKey = std::array<uint64_t, 9>;
+struct NodeClass {
+  SymNodeKey representative{};
+  uint8_t transform = 0;
+  uint64_t stabilizer = 0;
+};
+// `kids`: the node's children as classes of the level below (canonical
+// index, transform), in octant order; `stabBelow`: that level's stabilizers.
+NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
+                      std::span<const uint64_t> stabBelow);
 
 // The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
 // that findSymmetricMinimalityFault accepts). A few bytes of reduced DAG can

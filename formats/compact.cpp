@@ -90,15 +90,9 @@ std::vector<std::vector<uint32_t>> storedOrder(const SymDag& dag) {
   const int levels = dag.levelCount();
   std::vector<std::vector<uint32_t>> order(levels);
   order[0] = {0};
-  for (int l = 1; l < levels; ++l) {
-    const uint64_t n = l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount();
-    std::vector<uint64_t> count(n, 0);
-    for (const SymChild& c : dag.interior[l - 1].children) ++count[c.node];
-    order[l].resize(n);
-    std::iota(order[l].begin(), order[l].end(), 0u);
-    std::stable_sort(order[l].begin(), order[l].end(),
-                     [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
-  }
+  for (int l = 1; l < levels; ++l)
+    order[l] = compactStoredOrder(
+        l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount(), dag.interior[l - 1]);
   return order;
 }
 
@@ -122,9 +116,57 @@ uint64_t CompactLevels::bytes() const {
   return total;
 }
 
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above) {
+  std::vector<uint64_t> count(nodes, 0);
+  for (const SymChild& c : above.children) ++count[c.node];
+  std::vector<uint32_t> order(nodes);
+  std::iota(order.begin(), order.end(), 0u);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
+  return order;
+}
+
+std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
+                                         uint8_t rootTransform, std::span<const uint32_t> order,
+                                         std::span<const uint64_t> referenceOf,
+                                         const ByteSink& write) {
+  const int tbits = transformBits(group);
+  auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
+  std::array<uint64_t, 65> needing{};
+  for (const SymChild& c : level.children) ++needing[bitsFor(valueOf(c))];
+  const std::array<uint8_t, 3> widths = chooseWidths(needing);
+
+  std::vector<uint8_t> bytes = {
+      widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform, 0, 0, 0};
+  uint64_t written = 0;  // bytes handed to `write`, prefix included
+  std::vector<uint64_t> offsetOf(level.nodeCount());
+  for (uint32_t i : order) {
+    offsetOf[i] = written + bytes.size() - compact::kLevelPrefixBytes;
+    uint32_t header = 0;
+    std::array<int, 8> codes{};
+    int slot = 0;
+    for (int o = 0; o < 8; ++o) {
+      if (!(level.masks[i] >> o & 1)) continue;
+      codes[slot] = codeFor(widths, valueOf(level.children[level.firstChild[i] + slot]));
+      header |= uint32_t(codes[slot]) << (2 * o);
+      ++slot;
+    }
+    BitWriter bits(bytes);
+    bits.put(header, 16);
+    for (int s = 0; s < slot; ++s)
+      bits.put(valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
+    if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
+      write(bytes);
+      written += bytes.size();
+      bytes.clear();
+    }
+  }
+  write(bytes);
+  return offsetOf;
+}
+
 CompactLevels encodeCompact(const SymDag& dag) {
   const int levels = dag.levelCount();
-  const int tbits = transformBits(dag.group);
   const std::vector<std::vector<uint32_t>> order = storedOrder(dag);
   CompactLevels out;
   out.depth = dag.depth;
@@ -143,40 +185,11 @@ CompactLevels encodeCompact(const SymDag& dag) {
     out.nodes.back() = dag.leaves.size();
   }
   for (int l = levels - 2; l >= 0; --l) {
-    const SymLevel& level = dag.interior[l];
-    auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
-    std::array<uint64_t, 65> needing{};
-    for (const SymChild& c : level.children) ++needing[bitsFor(valueOf(c))];
-    const std::array<uint8_t, 3> widths = chooseWidths(needing);
-
     std::vector<uint8_t>& bytes = out.levels[l];
-    bytes = {widths[0],
-             widths[1],
-             widths[2],
-             uint8_t(groupSize(dag.group)),
-             uint8_t(l == 0 ? dag.rootTransform : 0),
-             0,
-             0,
-             0};
-    std::vector<uint64_t> offsetOf(level.nodeCount());
-    for (uint32_t i : order[l]) {
-      offsetOf[i] = bytes.size() - compact::kLevelPrefixBytes;
-      uint32_t header = 0;
-      std::array<int, 8> codes{};
-      int slot = 0;
-      for (int o = 0; o < 8; ++o) {
-        if (!(level.masks[i] >> o & 1)) continue;
-        codes[slot] = codeFor(widths, valueOf(level.children[level.firstChild[i] + slot]));
-        header |= uint32_t(codes[slot]) << (2 * o);
-        ++slot;
-      }
-      BitWriter bits(bytes);
-      bits.put(header, 16);
-      for (int s = 0; s < slot; ++s)
-        bits.put(valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
-    }
-    out.nodes[l] = level.nodeCount();
-    referenceOf = std::move(offsetOf);
+    referenceOf = encodeCompactLevel(
+        dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0), order[l], referenceOf,
+        [&](std::span<const uint8_t> piece) { bytes.insert(bytes.end(), piece.begin(), piece.end()); });
+    out.nodes[l] = dag.interior[l].nodeCount();
   }
   return out;
 }

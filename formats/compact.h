@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdint>
 #include <cstring>
+#include <functional>
 #include <span>
 #include <string>
 #include <vector>
@@ -104,6 +105,21 @@ class CompactLevelView {
 
 // Deterministic: the same SymDag gives the same bytes.
 CompactLevels encodeCompact(const SymDag& dag);
+
+// encodeCompact one level at a time (the out-of-core build, bottom up, one
+// level behind the reduction). The stored order of a level below the root:
+// its `nodes` by the number of references `above` makes to each, most
+// first, ties by canonical index.
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above);
+// An interior level's bytes, prefix first, its nodes in `order`, handed to
+// `write` in pieces of about a MiB; `referenceOf[i]`: what a reference to
+// canonical node i of the level below holds (its leaf index or byte offset).
+// Returns each node's byte offset after the prefix, by canonical index.
+using ByteSink = std::function<void(std::span<const uint8_t>)>;
+std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
+                                         uint8_t rootTransform, std::span<const uint32_t> order,
+                                         std::span<const uint64_t> referenceOf,
+                                         const ByteSink& write);
 
 // Validates every byte: structure, references in range and at node starts,
 // the SymDag canonical under its group, and the bytes exactly those

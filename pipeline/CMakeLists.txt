@@ -11,6 +11,7 @@ add_library(svodag_pipeline
   build.cpp
   build_checks.cpp
   cluster.cpp
+  compact_stage.cpp
   merge.cpp
   metadata.cpp
   octree_colours.cpp

@@ -380,6 +380,7 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
     const SvdagFile file = SvdagFile::open(options.output);
     const SvdagContents& c = file.contents();
     if (c.headerChecksum != done->headerChecksum || c.fileBytes != done->bytes) return std::nullopt;
+    if (c.symmetryGroup != options.symmetry) return std::nullopt;  // another encoding asked for
     report.voxels = c.voxelCount;
     report.fileBytes = c.fileBytes;
     report.depth = c.dag.depth;

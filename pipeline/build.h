@@ -26,6 +26,9 @@ struct BuildOptions {
   std::string fill = "surface";
   int threads = 0;       // 0: one per core
   bool skipBad = false;  // drop bad triangles (and count them) instead of failing
+  // 0: plain levels (version 1); 8 or 48: compact levels reduced under that
+  // group (version 2), the bytes `svodag convert --encoding compact` gives.
+  int symmetry = 0;
 
   // The tiled build only:
   uint64_t memoryBudget = 0;  // bytes; 0: defaultMemoryBudget()
@@ -66,6 +69,7 @@ struct MergePlanOptions {
   uint64_t memoryBudget = 0;
   std::string progress = "none";
   bool keepWork = false;
+  int symmetry = 0;                          // as BuildOptions::symmetry
   bool force = false;                        // replace an output that appears while the merge runs
   const Interrupter* interrupter = nullptr;  // as BuildOptions::interrupter
 };

@@ -211,6 +211,7 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
   }
   p.options.output = m.output;
   p.options.force = m.force;
+  p.options.symmetry = m.symmetry;
   Progress progress(parseProgressFormat(m.progress));
   const BuildContext c =
       plannedContext(p, progress, m.threads, m.memoryBudget, 0, 1, false, m.interrupter);

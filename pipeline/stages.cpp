@@ -15,6 +15,7 @@
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 #include "pipeline/build_checks.h"
+#include "pipeline/compact_stage.h"
 #include "pipeline/metadata.h"
 #include "pipeline/progress.h"
 #include "pipeline/resume.h"
@@ -364,19 +365,57 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
   return merged;
 }
 
+// Stage 4b, for compact levels: the merged levels reduced and encoded, into
+// levels/ beside them (a rerun merges again, so it reduces again).
+std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<LevelSource>& plain,
+                                      BuildReport& report) {
+  const uint64_t plainBytes = [&] {
+    uint64_t bytes = 0;
+    for (const LevelSource& level : plain)
+      bytes += level.file.empty() ? level.bytes.size() : fs::file_size(level.file);
+    return bytes;
+  }();
+  // The compact levels are smaller than the plain ones they come from.
+  checkFreeSpace(c.work.root(), plainBytes, "before reducing the merged levels");
+  checkDiskLimit(c.options.maxDisk, filesBytes({c.work.bins()}) + plainBytes, plainBytes,
+                 "before reducing the merged levels");
+  c.interrupter.check("before reducing the merged levels");
+  c.progress.beginStage("compact", uint64_t(c.grid.depth - 1), "levels");
+  CompactStageOptions options;
+  options.group = SymmetryGroup(c.options.symmetry);
+  options.levelPath = [&](int g) {
+    return c.work.scratch("compact-" + std::to_string(g));
+  };
+  options.onLevel = [&](int g) {
+    c.progress.advance();
+    crashPoint("compact-level");
+    c.interrupter.check("after reducing level " + std::to_string(g));
+  };
+  options.interrupter = &c.interrupter;
+  const CompactedDag compacted = compactMergedLevels(c.grid.depth, plain, options);
+  c.progress.endStage();
+  report.dagNodes = compacted.nodes;
+  return compacted.levels;
+}
+
 // Stage 5: the file, atomically: it exists whole or not at all.
 // The journal says "done" with the file's header checksum and size before
 // the file is renamed into place: a run killed after the rename finds its
 // output finished (finishWrittenBuild), one killed before it writes it again.
 void writeStage(const BuildContext& c, const MergedDag& merged,
                 const std::vector<SourceFile>& sources, BuildReport& report) {
+  std::vector<LevelSource> levels = merged.levels();
+  if (c.options.symmetry != 0) levels = compactStage(c, levels, report);
+  std::vector<std::string> levelFiles;
+  for (const LevelSource& level : levels)
+    if (!level.file.empty()) levelFiles.push_back(level.file);
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
-  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(merged.levelFiles) + (1u << 20),
+  checkFreeSpace(outputDir.empty() ? "." : outputDir, filesBytes(levelFiles) + (1u << 20),
                  "writing " + c.options.output);
   c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
   writeSvdagLevels(
-      c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
+      c.options.output, c.grid.depth, levels, c.transform, report.voxels,
       buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
                     report.skippedTriangles, report.voxels),
       {.flushToDisk = true,
@@ -396,7 +435,8 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                                                  c.work.root() + " keeps the finished work)");
              c.journal.append(
                  DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
-           }});
+           },
+       .symmetryGroup = c.options.symmetry});
   crashPoint("output-renamed");
   report.fileBytes = std::filesystem::file_size(c.options.output);
   c.progress.advance();

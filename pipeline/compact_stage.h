@@ -1,0 +1,44 @@
+#pragma once
+// The build's compact stage (--encoding compact; docs/compact.md, "Out of
+// core"): the merged plain levels reduced under a group of cube transforms
+// and encoded, level by level from the leaves up, to the bytes `svodag
+// convert` gives for the plain file.
+//
+// The canonical reduced DAG is a function of the voxels (docs/format.md,
+// section 14), so it is reduced from the merged plain DAG, one level at a
+// time: each plain level is read front to back through a buffer, each of its
+// nodes mapped to its class over the reduced level below, the classes
+// folded and sorted. The stored order of a level depends on the references
+// the level above makes, so a level is encoded once the one above it is
+// reduced: memory holds two reduced levels and one level's map from plain
+// node to class, never the DAG.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/interrupter.h"
+#include "core/symmetry.h"
+#include "formats/svdag.h"
+
+namespace svodag {
+
+struct CompactStageOptions {
+  SymmetryGroup group = SymmetryGroup::Full;
+  std::function<std::string(int)> levelPath;  // the file for compact level g
+  std::function<void(int)> onLevel;           // after each level is reduced (crash points)
+  // Checked at each level (Error Cancelled); none: never.
+  const Interrupter* interrupter = nullptr;
+};
+
+struct CompactedDag {
+  std::vector<LevelSource> levels;  // root first, every level in a file
+  uint64_t nodes = 0;               // reduced nodes in all levels
+  uint64_t peakBytes = 0;           // the most the stage's own vectors held at once
+};
+
+// `plain`: the merged levels of a depth-`depth` DAG, root first (MergedDag::levels()).
+CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plain,
+                                 const CompactStageOptions& options);
+
+}  // namespace svodag

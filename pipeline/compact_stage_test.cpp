@@ -1,0 +1,122 @@
+// The compact stage of the tiled build (pipeline/compact_stage.h): a build
+// with compact levels must be the bytes of the plain build converted
+// (writeCompactSvdag, what `svodag convert --encoding compact` runs), for
+// every tiling, thread count, memory budget, fill and group.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "formats/compact.h"
+#include "formats/mesh/mesh.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "tests/support/meshes.h"
+
+namespace svodag {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string scratch(const std::string& name) {
+  return (fs::temp_directory_path() / ("svodag-compact-" + std::to_string(::getpid()) + "-" + name))
+      .string();
+}
+
+std::vector<char> bytesOf(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+class CompactBuild : public ::testing::Test {
+ protected:
+  void TearDown() override {
+    std::error_code error;
+    const std::string prefix = "svodag-compact-" + std::to_string(::getpid());
+    for (const auto& entry : fs::directory_iterator(fs::temp_directory_path(), error))
+      if (entry.path().filename().string().rfind(prefix, 0) == 0)
+        fs::remove_all(entry.path(), error);
+  }
+
+  // The plain file converted, then the compact build at every tile depth
+  // down to 1/512 of the grid, on 1 and 2 threads: the same bytes.
+  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group) {
+    o.output = scratch(name + "-plain.svdag");
+    buildInMemory(o);
+    const std::string converted = scratch(name + "-converted.svdag");
+    {
+      const SvdagFile plain = SvdagFile::open(o.output);
+      writeCompactSvdag(converted, plain.contents().dag, group, plain.contents().transform,
+                        plain.contents().metadataJson);
+    }
+    const auto expected = bytesOf(converted);
+    ASSERT_FALSE(expected.empty());
+    for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
+      for (int threads : {1, 2}) {
+        BuildOptions t = o;
+        t.symmetry = groupSize(group);
+        t.tileDepth = tileDepth;
+        t.threads = threads;
+        t.output = scratch(name + "-compact-" + std::to_string(tileDepth) + "-" +
+                           std::to_string(threads) + ".svdag");
+        build(t);
+        EXPECT_EQ(bytesOf(t.output), expected)
+            << name << ": group " << groupSize(group) << ", tile depth " << tileDepth << ", "
+            << threads << " threads";
+      }
+  }
+};
+
+}  // namespace
+
+TEST_F(CompactBuild, BunnyEqualsTheConvertedPlainBuild) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 8;
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
+    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group);
+}
+
+// Symmetric shapes: many nodes equal to their own mirror images (stabilizers
+// above one), the case where a reference's transform has a choice.
+TEST_F(CompactBuild, SymmetricShapesSurfaceAndSolid) {
+  const std::string path = scratch("shapes.ply");
+  TriangleMesh m = testing::box({8, 8, 8}, {56, 56, 56});
+  const TriangleMesh ball = testing::sphere({32, 32, 32}, 20, 24, 48);
+  for (const auto& v : ball.vertices) m.vertices.push_back(v);
+  for (auto t : ball.triangles) {
+    for (auto& i : t) i += 8;
+    m.triangles.push_back(t);
+  }
+  writeBinaryPly(m, path);
+  for (const char* fill : {"surface", "solid"}) {
+    BuildOptions o;
+    o.inputs = {path};
+    o.depth = 7;
+    o.fill = fill;
+    expectConvertBytes(o, std::string("shapes-") + fill, SymmetryGroup::Full);
+  }
+}
+
+TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 10;
+  o.symmetry = 48;
+  o.output = scratch("budget-a.svdag");
+  build(o);
+  BuildOptions small = o;
+  small.output = scratch("budget-b.svdag");
+  small.memoryBudget = uint64_t{64} << 20;
+  small.threads = 1;
+  build(small);
+  EXPECT_EQ(bytesOf(small.output), bytesOf(o.output));
+  const SvdagFile file = SvdagFile::open(small.output);  // every byte validated
+  EXPECT_EQ(file.contents().symmetryGroup, 48);
+}
+
+}  // namespace svodag
