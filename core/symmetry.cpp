@@ -26,9 +26,54 @@ std::array<int, 3> transformCoords(int t, std::array<int, 3> c, int n) {
   return out;
 }
 
+// Swaps bit k and bit k + d of x for every bit k set in m.
+constexpr uint64_t deltaSwap(uint64_t x, uint64_t m, int d) {
+  const uint64_t t = (x ^ (x >> d)) & m;
+  return x ^ t ^ (t << d);
+}
+
+// A brick's bits moved as whole words (docs/format.md section 2: bit index
+// x0 | y0<<1 | z0<<2 | x1<<3 | y1<<4 | z1<<5): a mirror flips two index
+// bits, an axis swap exchanges two pairs of them, each a delta swap.
+struct IndexBitMove {
+  uint64_t mask = 0;
+  int delta = 0;
+};
+// Flip index bit i: positions with bit i clear, moved by 1 << i.
+constexpr IndexBitMove flipOf(int i) {
+  IndexBitMove m{0, 1 << i};
+  for (int k = 0; k < 64; ++k)
+    if (!(k >> i & 1)) m.mask |= uint64_t{1} << k;
+  return m;
+}
+// Exchange index bits i < j: positions with bit i set and bit j clear.
+constexpr IndexBitMove exchangeOf(int i, int j) {
+  IndexBitMove m{0, (1 << j) - (1 << i)};
+  for (int k = 0; k < 64; ++k)
+    if ((k >> i & 1) && !(k >> j & 1)) m.mask |= uint64_t{1} << k;
+  return m;
+}
+constexpr IndexBitMove kFlip[6] = {flipOf(0), flipOf(1), flipOf(2),
+                                   flipOf(3), flipOf(4), flipOf(5)};
+constexpr int kAxisPairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+constexpr IndexBitMove kExchange[3][2] = {{exchangeOf(0, 1), exchangeOf(3, 4)},
+                                          {exchangeOf(0, 2), exchangeOf(3, 5)},
+                                          {exchangeOf(1, 2), exchangeOf(4, 5)}};
+
+uint64_t mirrorAxis(uint64_t mask, int axis) {
+  mask = deltaSwap(mask, kFlip[axis].mask, kFlip[axis].delta);
+  return deltaSwap(mask, kFlip[axis + 3].mask, kFlip[axis + 3].delta);
+}
+uint64_t swapAxes(uint64_t mask, int pair) {
+  for (const IndexBitMove& m : kExchange[pair]) mask = deltaSwap(mask, m.mask, m.delta);
+  return mask;
+}
+
 struct Tables {
   uint8_t octant[kGroupMax][8];
   uint8_t brickBit[kGroupMax][64];
+  // Per axis permutation, the axis swaps (kAxisPairs, -1: none) that make it.
+  int8_t permutationSwaps[6][2];
   uint8_t compose[kGroupMax][kGroupMax];
   uint8_t inverse[kGroupMax];
   uint8_t mask[kGroupMax][256];  // a child mask under t
@@ -47,6 +92,24 @@ struct Tables {
         brickBit[t][b] = uint8_t((c[0] & 1) | (c[1] & 1) << 1 | (c[2] & 1) << 2 | (c[0] >> 1) << 3 |
                                  (c[1] >> 1) << 4 | (c[2] >> 1) << 5);
       }
+    }
+    // The swaps of each permutation, found against the bit tables (the
+    // moves are linear in the bits: the 64 single bits decide).
+    for (int p = 0; p < 6; ++p) {
+      bool found = false;
+      for (int a = -1; a < 3 && !found; ++a)
+        for (int b = -1; b < 3 && !found; ++b) {
+          bool same = true;
+          for (int bit = 0; bit < 64 && same; ++bit) {
+            uint64_t m = uint64_t{1} << bit;
+            if (a >= 0) m = swapAxes(m, a);
+            if (b >= 0) m = swapAxes(m, b);
+            same = m == uint64_t{1} << brickBit[8 * p][bit];
+          }
+          if (same) permutationSwaps[p][0] = int8_t(a), permutationSwaps[p][1] = int8_t(b);
+          found = same;
+        }
+      if (!found) throw Error(ErrorKind::Internal, "symmetry: no axis swaps give a permutation");
     }
     for (int t = 0; t < kGroupMax; ++t)
       for (int m = 0; m < 256; ++m) {
@@ -211,10 +274,31 @@ void appendNode(SymLevel& level, const NodeKey& key) {
   level.firstChild.push_back(level.children.size());
 }
 
+// A brick under permutation p (transform 8p).
+uint64_t permuteBrick(int p, uint64_t mask) {
+  for (int8_t swap : tables().permutationSwaps[p])
+    if (swap >= 0) mask = swapAxes(mask, swap);
+  return mask;
+}
+
+// The brick under every transform of the group, a few word moves each.
+void brickImages(int groupSize, uint64_t mask, uint64_t* images) {
+  for (int p = 0; p < groupSize / 8; ++p) {
+    uint64_t* out = images + 8 * p;
+    out[0] = permuteBrick(p, mask);
+    out[1] = mirrorAxis(out[0], 0);
+    out[2] = mirrorAxis(out[0], 1);
+    out[3] = mirrorAxis(out[1], 1);
+    for (int r = 0; r < 4; ++r) out[4 + r] = mirrorAxis(out[r], 2);
+  }
+}
+
 uint64_t brickStabilizer(int groupSize, uint64_t mask) {
+  uint64_t images[kGroupMax];
+  brickImages(groupSize, mask, images);
   uint64_t stab = 0;
   for (int s = 0; s < groupSize; ++s)
-    if (transformBrick(s, mask) == mask) stab |= uint64_t{1} << s;
+    if (images[s] == mask) stab |= uint64_t{1} << s;
   return stab;
 }
 
@@ -287,11 +371,10 @@ int transformBits(SymmetryGroup group) { return group == SymmetryGroup::Full ? 6
 int transformOctant(int t, int octant) { return tables().octant[t][octant]; }
 
 uint64_t transformBrick(int t, uint64_t mask) {
-  if (t == 0) return mask;
-  const uint8_t* to = tables().brickBit[t];
-  uint64_t out = 0;
-  for (; mask; mask &= mask - 1) out |= uint64_t{1} << to[std::countr_zero(mask)];
-  return out;
+  mask = permuteBrick(t / 8, mask);
+  for (int axis = 0; axis < 3; ++axis)
+    if (t >> axis & 1) mask = mirrorAxis(mask, axis);
+  return mask;
 }
 
 int transformBrickBit(int t, int bit) { return tables().brickBit[t][bit]; }
@@ -301,8 +384,9 @@ int composeTransforms(int a, int b) { return tables().compose[a][b]; }
 int inverseTransform(int t) { return tables().inverse[t]; }
 
 LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
-  const auto c =
-      classOf<uint64_t>(allOf(groupSize(group)), [&](int g) { return transformBrick(g, mask); });
+  uint64_t images[kGroupMax];
+  brickImages(groupSize(group), mask, images);
+  const auto c = classOf<uint64_t>(allOf(groupSize(group)), [&](int g) { return images[g]; });
   return {c.representative, c.transform, c.stabilizer};
 }
 

@@ -91,6 +91,22 @@ TEST(Symmetry, TransformsFormTheGroupOfTheCube) {
   EXPECT_EQ(transformBrick(16, 1ull << 1), 1ull << 2) << "permutation {0,2,1}: y takes z";
 }
 
+// transformBrick moves whole words (delta swaps); it must move each bit
+// where the coordinate definition (transformBrickBit) says, for every
+// transform, on random bricks, the full and the empty one.
+TEST(Symmetry, BrickMovesAgreeWithTheCoordinateDefinition) {
+  std::mt19937_64 random(20);
+  std::vector<uint64_t> masks = {0, ~uint64_t{0}, 1, uint64_t{1} << 63};
+  for (int i = 0; i < 200; ++i) masks.push_back(random() & random());
+  for (int t = 0; t < 48; ++t)
+    for (uint64_t m : masks) {
+      uint64_t expected = 0;
+      for (int bit = 0; bit < 64; ++bit)
+        if (m >> bit & 1) expected |= uint64_t{1} << transformBrickBit(t, bit);
+      ASSERT_EQ(transformBrick(t, m), expected) << "transform " << t << ", brick " << m;
+    }
+}
+
 TEST(Symmetry, RoundTripGivesThePlainDagBack) {
   for (int depth : {3, 5, 8})
     for (uint64_t seed = 1; seed <= 3; ++seed) {

@@ -57,20 +57,33 @@ int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
   return 0;  // unreachable: the widest width covers every reference
 }
 
-// A node's bits, least significant first, padded with zero bits to a byte.
+// A node's bits, least significant first, padded with zero bits to a byte
+// by finish().
 class BitWriter {
  public:
   explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
   void put(uint64_t value, int bits) {
-    for (int i = 0; i < bits; ++i, ++used_) {
-      if (used_ % 8 == 0) out_.push_back(0);
-      out_.back() |= uint8_t((value >> i & 1) << (used_ % 8));
+    if (bits < 64) value &= (uint64_t{1} << bits) - 1;
+    if (bits > 32) {
+      putSmall(value & 0xffffffffu, 32);
+      value >>= 32, bits -= 32;
     }
+    putSmall(value, bits);
+  }
+  void finish() {
+    if (pending_ > 0) out_.push_back(uint8_t(acc_));
+    acc_ = 0, pending_ = 0;
   }
 
  private:
+  void putSmall(uint64_t value, int bits) {  // bits <= 32, fewer than 8 pending: fits in 64
+    acc_ |= value << pending_;
+    pending_ += bits;
+    for (; pending_ >= 8; pending_ -= 8, acc_ >>= 8) out_.push_back(uint8_t(acc_));
+  }
   std::vector<uint8_t>& out_;
-  uint64_t used_ = 0;
+  uint64_t acc_ = 0;
+  int pending_ = 0;
 };
 
 // `bits` bits from bit `bit` of `base`, whose first `size` bytes may be read.
@@ -155,6 +168,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
     bits.put(header, 16);
     for (int s = 0; s < slot; ++s)
       bits.put(valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
+    bits.finish();
     if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
       write(bytes);
       written += bytes.size();

@@ -22,13 +22,18 @@ struct MemoryPlan {
   // The merge's read and map buffers, every tile's at once in its pass B: it
   // runs after the tiles, so it may take what the partition took, a quarter.
   uint64_t mergeBuffers = 0;
+  // --encoding compact: the reduction of the merged levels (two reduced
+  // levels and one level's map at a time, pipeline/compact_stage.h). It runs
+  // alone after the merge, so it may take what the tiles and the merge took.
+  uint64_t compactLevels = 0;
 
   static MemoryPlan of(uint64_t budget) {
     return {.total = budget,
             .vertexStore = budget / 4,
             .partitionBuffer = budget / 4,
             .tiles = budget / 2,
-            .mergeBuffers = budget / 4};
+            .mergeBuffers = budget / 4,
+            .compactLevels = budget / 4 * 3};
   }
   // Each tile's share when `tilesAtOnce` are built at once.
   uint64_t perTile(int tilesAtOnce) const {

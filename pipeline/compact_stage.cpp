@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "formats/compact.h"
+#include "core/parallel.h"
 #include "formats/file_io.h"
 
 namespace svodag {
@@ -99,46 +100,86 @@ struct ClassMap {
   uint64_t bytes() const { return node.size() * 5 + starts.bytes() + stabilizer.size() * 8; }
 };
 
-// Distinct keys by first appearance, found through an open-addressed table.
-class KeyFolder {
+// A reduced level in the order its nodes first appeared, folded through an
+// open-addressed table, and its canonical order: the nodes are not moved
+// into that order (a second copy of the level), they are named through it.
+struct FoldedLevel {
+  SymLevel level;                    // distinct nodes, by first appearance
+  std::vector<uint64_t> stabilizer;  // by first appearance
+  std::vector<uint32_t> byRank;      // canonical index -> first appearance
+  uint64_t bytes() const {           // those touched: the reserved rest is never resident
+    return level.masks.size() + level.firstChild.size() * 8 +
+           level.children.size() * sizeof(SymChild) + stabilizer.size() * 8 + byRank.size() * 4;
+  }
+};
+
+uint64_t hashOf(const SymNodeKey& key) {
+  return XXH3_64bits(key.data(), 8 * size_t(1 + std::popcount(key[0])));
+}
+
+SymNodeKey keyAt(const SymLevel& level, uint32_t i) {
+  SymNodeKey key{};
+  key[0] = level.masks[i];
+  for (uint64_t c = level.firstChild[i], k = 1; c < level.firstChild[i + 1]; ++c, ++k)
+    key[k] = uint64_t(level.children[c].node) << 8 | level.children[c].transform;
+  return key;
+}
+
+class NodeFolder {
  public:
-  // The key's id: its index among the distinct keys added so far.
+  NodeFolder(FoldedLevel& out, uint64_t plainNodes, uint64_t plainWords) : out_(out) {
+    out.level.firstChild.push_back(0);
+    // At most the plain level's nodes: reserved once, no copy while growing.
+    out.level.masks.reserve(size_t(plainNodes));
+    out.level.firstChild.reserve(size_t(plainNodes + 1));
+    out.level.children.reserve(size_t(plainWords - plainNodes));
+    out.stabilizer.reserve(size_t(plainNodes));
+  }
+  // The node's index among the distinct nodes folded so far.
   uint32_t add(const SymNodeKey& key, uint64_t stabilizer) {
-    if (2 * (keys_.size() + 1) > table_.size()) grow();
-    const size_t length = 8 * size_t(1 + std::popcount(key[0]));
-    for (size_t at = XXH3_64bits(key.data(), length) & (table_.size() - 1);;
-         at = (at + 1) & (table_.size() - 1)) {
-      if (table_[at] == kEmpty) {
-        if (keys_.size() >= UINT32_MAX)
+    SymLevel& level = out_.level;
+    if (4 * (level.nodeCount() + 1) > 3 * table_.size()) grow();  // at most 3/4 full
+    const uint32_t tag = uint32_t(hashOf(key));
+    for (size_t at = tag & (table_.size() - 1);; at = (at + 1) & (table_.size() - 1)) {
+      const Slot slot = table_[at];
+      if (slot.id == kEmpty) {
+        if (level.nodeCount() >= UINT32_MAX)
           throw Error(ErrorKind::Usage, "a compact DAG level exceeds 2^32 nodes");
-        table_[at] = uint32_t(keys_.size());
-        keys_.push_back(key);
-        stabilizers_.push_back(stabilizer);
-        return table_[at];
+        table_[at] = {tag, uint32_t(level.nodeCount())};
+        level.masks.push_back(uint8_t(key[0]));
+        for (int i = 0, n = std::popcount(key[0]); i < n; ++i)
+          level.children.push_back({uint32_t(key[1 + i] >> 8), uint8_t(key[1 + i] & 0xff)});
+        level.firstChild.push_back(level.children.size());
+        out_.stabilizer.push_back(stabilizer);
+        return table_[at].id;
       }
-      if (keys_[table_[at]] == key) return table_[at];
+      // The tag first: most slots probed hold another node.
+      if (slot.tag == tag && level.masks[slot.id] == key[0] && keyAt(level, slot.id) == key)
+        return slot.id;
     }
   }
-  const std::vector<SymNodeKey>& keys() const { return keys_; }
-  const std::vector<uint64_t>& stabilizers() const { return stabilizers_; }
-  uint64_t bytes() const {
-    return keys_.capacity() * sizeof(SymNodeKey) + stabilizers_.capacity() * 8 + table_.size() * 4;
-  }
+  uint64_t bytes() const { return out_.bytes() + table_.size() * sizeof(Slot); }
+  // Once the level is folded the table is not needed; the sort that follows has its memory.
+  void release() { table_ = {}; }
 
  private:
   static constexpr uint32_t kEmpty = UINT32_MAX;
+  struct Slot {
+    uint32_t tag = 0;  // the low bits of the key's hash: where it goes, at any table size
+    uint32_t id = kEmpty;
+  };
   void grow() {
-    table_.assign(std::max<size_t>(1024, 2 * table_.size()), kEmpty);
-    for (uint32_t id = 0; id < keys_.size(); ++id) {
-      const size_t length = 8 * size_t(1 + std::popcount(keys_[id][0]));
-      size_t at = XXH3_64bits(keys_[id].data(), length) & (table_.size() - 1);
-      while (table_[at] != kEmpty) at = (at + 1) & (table_.size() - 1);
-      table_[at] = id;
+    std::vector<Slot> old = std::move(table_);
+    table_.assign(std::max<size_t>(1024, 2 * old.size()), Slot{});
+    for (const Slot& slot : old) {
+      if (slot.id == kEmpty) continue;
+      size_t at = slot.tag & (table_.size() - 1);
+      while (table_[at].id != kEmpty) at = (at + 1) & (table_.size() - 1);
+      table_[at] = slot;
     }
   }
-  std::vector<SymNodeKey> keys_;
-  std::vector<uint64_t> stabilizers_;
-  std::vector<uint32_t> table_;
+  FoldedLevel& out_;
+  std::vector<Slot> table_;
 };
 
 // A compact level's file, written front to back.
@@ -158,91 +199,153 @@ class CompactLevelFile {
 };
 
 // The leaf level's classes: the distinct least masks ascending, and the map.
-std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group, ClassMap& map,
-                                   uint64_t& peak) {
+std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group, int threads,
+                                   ClassMap& map, uint64_t& peak) {
   LevelReader reader(plain);
-  std::vector<uint64_t> least;
-  least.reserve(size_t(reader.size() / 8));
-  map.transform.reserve(size_t(reader.size() / 8));
-  while (!reader.done()) {
-    uint64_t mask;
-    std::memcpy(&mask, reader.next(8), 8);
-    const LeafClass c = classOfLeaf(group, mask);
-    least.push_back(c.representative);
-    map.transform.push_back(c.transform);
-  }
+  const size_t count = size_t(reader.size() / 8);
+  std::vector<uint64_t> masks(count), least(count), stabilizer(count);
+  for (size_t i = 0; i < count; ++i) std::memcpy(&masks[i], reader.next(8), 8);
+  map.transform.resize(count);
+  const size_t share = (count + size_t(threads) - 1) / size_t(threads);
+  onThreads(threads, [&](int t) {
+    for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
+      const LeafClass c = classOfLeaf(group, masks[i]);
+      least[i] = c.representative;
+      map.transform[i] = c.transform;
+      stabilizer[i] = c.stabilizer;
+    }
+  });
+  masks = {};
   std::vector<uint64_t> distinct = least;
   std::sort(distinct.begin(), distinct.end());
   distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
-  peak = std::max(peak, (least.size() + distinct.size()) * 8 + least.size());
-  map.node.resize(least.size());
-  for (size_t i = 0; i < least.size(); ++i)
+  peak = std::max(peak, (3 * count + distinct.size()) * 8 + count);
+  map.node.resize(count);
+  map.stabilizer.resize(distinct.size());
+  for (size_t i = 0; i < count; ++i) {
     map.node[i] =
         uint32_t(std::lower_bound(distinct.begin(), distinct.end(), least[i]) - distinct.begin());
-  map.stabilizer.resize(distinct.size());
-  for (size_t k = 0; k < distinct.size(); ++k)
-    map.stabilizer[k] = classOfLeaf(group, distinct[k]).stabilizer;
+    map.stabilizer[map.node[i]] = stabilizer[i];
+  }
   return distinct;
 }
 
-// An interior level's classes over the reduced level below (`below`), in
-// canonical order, and this level's map (replacing `below`).
-SymLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool childrenAreLeaves,
-                        ClassMap& below, uint64_t& peak) {
-  LevelReader reader(plain);
-  KeyFolder folder;
-  ClassMap map;
-  std::vector<uint32_t> id;  // each plain node's key id, then its canonical index
+// Plain nodes read and classified at a time, on the threads.
+constexpr size_t kBatchNodes = 16384;
+
+// One plain node as read: its child mask and its children's classes.
+struct PlainNode {
+  uint8_t mask = 0;
   SymChild kids[8];
+};
+
+// An interior level's classes over the reduced level below (`below`), and
+// this level's map (replacing `below`).
+FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool childrenAreLeaves,
+                           ClassMap& below, int threads, uint64_t& peak) {
+  LevelReader reader(plain);
+  FoldedLevel out;
+  NodeFolder folder(out, plain.nodes, reader.size() / 4);
+  ClassMap map;
+  std::vector<uint32_t> id;  // each plain node's first appearance, then its canonical index
+  id.reserve(size_t(plain.nodes));
+  map.transform.reserve(size_t(plain.nodes));
+  std::vector<PlainNode> batch;
+  std::vector<NodeClass> classes;
   for (uint64_t word = 0; !reader.done();) {
-    uint32_t header;
-    std::memcpy(&header, reader.next(4), 4);
-    const uint8_t mask = uint8_t(childMaskOf(header));
-    const int n = std::popcount(mask);
-    const uint8_t* refs = reader.next(size_t(n) * 4);
-    for (int c = 0; c < n; ++c) {
-      uint32_t ref;
-      std::memcpy(&ref, refs + 4 * c, 4);
-      const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
-      if (ordinal >= below.node.size())
-        throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
-      kids[c] = {below.node[ordinal], below.transform[ordinal]};
+    batch.clear();
+    while (!reader.done() && batch.size() < kBatchNodes) {
+      PlainNode& node = batch.emplace_back();
+      uint32_t header;
+      std::memcpy(&header, reader.next(4), 4);
+      node.mask = uint8_t(childMaskOf(header));
+      const int n = std::popcount(node.mask);
+      const uint8_t* refs = reader.next(size_t(n) * 4);
+      for (int c = 0; c < n; ++c) {
+        uint32_t ref;
+        std::memcpy(&ref, refs + 4 * c, 4);
+        const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
+        if (ordinal >= below.node.size())
+          throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
+        node.kids[c] = {below.node[ordinal], below.transform[ordinal]};
+      }
+      map.starts.add(word);
+      word += 1 + uint64_t(n);
     }
-    const NodeClass cls = classOfNode(group, mask, kids, below.stabilizer);
-    id.push_back(folder.add(cls.representative, cls.stabilizer));
-    map.transform.push_back(cls.transform);
-    map.starts.add(word);
-    word += 1 + uint64_t(n);
+    // The classes are independent of each other; the folding is in order.
+    classes.resize(batch.size());
+    const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
+    onThreads(threads, [&](int t) {
+      for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i)
+        classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, below.stabilizer);
+    });
+    for (const NodeClass& cls : classes) {
+      id.push_back(folder.add(cls.representative, cls.stabilizer));
+      map.transform.push_back(cls.transform);
+    }
   }
   map.starts.finish();
-  peak = std::max(peak, below.bytes() + folder.bytes() + id.size() * 9 + map.starts.bytes());
+  peak = std::max(peak, below.bytes() + folder.bytes() + id.size() * 5 + map.starts.bytes());
 
-  const std::vector<SymNodeKey>& keys = folder.keys();
-  std::vector<uint32_t> order(keys.size());
-  std::iota(order.begin(), order.end(), 0u);
-  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
-  std::vector<uint32_t> canonical(keys.size());
-  SymLevel level;
-  level.firstChild.push_back(0);
-  map.stabilizer.resize(keys.size());
-  for (uint32_t k = 0; k < order.size(); ++k) {
-    const SymNodeKey& key = keys[order[k]];
-    canonical[order[k]] = k;
-    map.stabilizer[k] = folder.stabilizers()[order[k]];
-    level.masks.push_back(uint8_t(key[0]));
-    for (int i = 0, n = std::popcount(key[0]); i < n; ++i)
-      level.children.push_back({uint32_t(key[1 + i] >> 8), uint8_t(key[1 + i] & 0xff)});
-    level.firstChild.push_back(level.children.size());
+  folder.release();
+  // Canonical order: by a 64-bit prefix of the key (mask, first child),
+  // then by the whole key only where the prefixes are equal.
+  const SymLevel& level = out.level;
+  struct Prefixed {
+    uint64_t prefix;
+    uint32_t id;
+  };
+  std::vector<Prefixed> sorted(level.nodeCount());
+  for (uint32_t i = 0; i < sorted.size(); ++i) {
+    const SymChild first = level.children[level.firstChild[i]];
+    sorted[i] = {uint64_t(level.masks[i]) << 56 |
+                     std::min<uint64_t>(uint64_t(first.node) << 8 | first.transform,
+                                        (uint64_t{1} << 56) - 1),
+                 i};
   }
-  for (uint32_t& i : id) i = canonical[i];
+  auto childLess = [](const SymChild& x, const SymChild& y) {
+    return x.node != y.node ? x.node < y.node : x.transform < y.transform;
+  };
+  std::sort(sorted.begin(), sorted.end(), [&](const Prefixed& a, const Prefixed& b) {
+    if (a.prefix != b.prefix) return a.prefix < b.prefix;
+    return std::lexicographical_compare(&level.children[level.firstChild[a.id]],
+                                        &level.children[level.firstChild[a.id + 1]],
+                                        &level.children[level.firstChild[b.id]],
+                                        &level.children[level.firstChild[b.id + 1]], childLess);
+  });
+  peak = std::max(peak, below.bytes() + out.bytes() + sorted.size() * sizeof(Prefixed) +
+                            id.size() * 5 + map.starts.bytes());
+  out.byRank.resize(sorted.size());
+  for (size_t k = 0; k < sorted.size(); ++k) out.byRank[k] = sorted[k].id;
+  sorted = {};
+  std::vector<uint32_t> rank(level.nodeCount());
+  map.stabilizer.resize(level.nodeCount());
+  for (uint32_t k = 0; k < out.byRank.size(); ++k) {
+    rank[out.byRank[k]] = k;
+    map.stabilizer[k] = out.stabilizer[out.byRank[k]];
+  }
+  out.stabilizer = {};
+  for (uint32_t& i : id) i = rank[i];
   map.node = std::move(id);
   below = std::move(map);
-  return level;
+  return out;
 }
 
-uint64_t levelBytes(const SymLevel& level) {
-  return level.masks.capacity() + level.firstChild.capacity() * 8 +
-         level.children.capacity() * sizeof(SymChild);
+// A reduced level's bytes, prefix first: `referenceOf` by canonical index
+// of the level below in, the same of this level out.
+std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const SymLevel& above,
+                                    SymmetryGroup group, uint8_t rootTransform,
+                                    const std::vector<uint64_t>& referenceOf,
+                                    CompactLevelFile& file) {
+  // The level above names this level's nodes by canonical index.
+  std::vector<uint32_t> order = compactStoredOrder(folded.level.nodeCount(), above);
+  for (uint32_t& i : order) i = folded.byRank[i];
+  const std::vector<uint64_t> offsetOf =
+      encodeCompactLevel(folded.level, group, rootTransform, order, referenceOf,
+                         [&](std::span<const uint8_t> piece) { file.write(piece); });
+  std::vector<uint64_t> byRank(offsetOf.size());
+  for (size_t k = 0; k < byRank.size(); ++k) byRank[k] = offsetOf[folded.byRank[k]];
+  return byRank;
 }
 
 }  // namespace
@@ -254,28 +357,38 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
     throw Error(ErrorKind::Internal, "compact stage: the merge gave the wrong number of levels");
   const Interrupter& interrupter =
       options.interrupter ? *options.interrupter : Interrupter::never();
+  const int threads = std::max(1, options.threads);
   CompactedDag out;
   out.levels.resize(size_t(count));
   ClassMap map;
   uint64_t peak = 0;
 
   // The leaves; they are written once the level above says their order.
-  std::vector<uint64_t> leaves = reduceLeaves(plain.back(), options.group, map, peak);
+  std::vector<uint64_t> leaves = reduceLeaves(plain.back(), options.group, threads, map, peak);
   out.nodes += leaves.size();
   if (options.onLevel) options.onLevel(count - 1);
-  std::vector<uint64_t> referenceOf;  // each node of the level below's position (leaf or byte)
-  SymLevel pending;                   // the reduced level below, not yet written
+  std::vector<uint64_t> referenceOf;  // by canonical index of the level below: leaf or byte
+  FoldedLevel pending;                // the reduced level below, not yet written
   for (int g = count - 2; g >= 0; --g) {
     interrupter.check("while reducing the merged levels");
-    SymLevel level = reduceInterior(plain[size_t(g)], options.group, g + 2 == count, map, peak);
-    out.nodes += level.nodeCount();
-    peak = std::max(peak, map.bytes() + levelBytes(level) + levelBytes(pending) +
+    FoldedLevel folded =
+        reduceInterior(plain[size_t(g)], options.group, g + 2 == count, map, threads, peak);
+    out.nodes += folded.level.nodeCount();
+    peak = std::max(peak, map.bytes() + folded.bytes() + pending.bytes() +
                               referenceOf.capacity() * 8 + leaves.capacity() * 8);
-    // The level below can be written now: `level` says its order.
+    if (peak > options.memoryLimit)
+      throw Error(ErrorKind::Limit,
+                  "reducing merged level " + std::to_string(g) + " (" +
+                      std::to_string(plain[size_t(g)].nodes) + " nodes) to compact levels took " +
+                      std::to_string(peak >> 20) + " MiB, more than the " +
+                      std::to_string(options.memoryLimit >> 20) +
+                      " MiB --memory leaves it (3/4); give more --memory, or build plain levels "
+                      "and svodag convert");
+    // The level below can be written now: this one says its order.
     const int below = g + 1;
     CompactLevelFile file(options.levelPath(below));
     if (below + 1 == count) {
-      const std::vector<uint32_t> order = compactStoredOrder(leaves.size(), level);
+      const std::vector<uint32_t> order = compactStoredOrder(leaves.size(), folded.level);
       referenceOf.assign(leaves.size(), 0);
       std::vector<uint64_t> stored(order.size());
       for (size_t k = 0; k < order.size(); ++k) {
@@ -286,19 +399,17 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
       out.levels[size_t(below)] = file.commit(leaves.size());
       leaves = {};
     } else {
-      const std::vector<uint32_t> order = compactStoredOrder(pending.nodeCount(), level);
-      referenceOf = encodeCompactLevel(pending, options.group, 0, order, referenceOf,
-                                       [&](std::span<const uint8_t> piece) { file.write(piece); });
-      out.levels[size_t(below)] = file.commit(pending.nodeCount());
+      referenceOf = writeInterior(pending, folded.level, options.group, 0, referenceOf, file);
+      out.levels[size_t(below)] = file.commit(pending.level.nodeCount());
     }
-    pending = std::move(level);
+    pending = std::move(folded);
     if (options.onLevel) options.onLevel(g);
   }
-  if (pending.nodeCount() != 1 || map.transform.size() != 1)
+  if (pending.level.nodeCount() != 1 || map.transform.size() != 1)
     throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
   CompactLevelFile file(options.levelPath(0));
   const uint32_t root[1] = {0};
-  encodeCompactLevel(pending, options.group, map.transform[0], root, referenceOf,
+  encodeCompactLevel(pending.level, options.group, map.transform[0], root, referenceOf,
                      [&](std::span<const uint8_t> piece) { file.write(piece); });
   out.levels[0] = file.commit(1);
   out.peakBytes = peak;

@@ -27,6 +27,10 @@ struct CompactStageOptions {
   SymmetryGroup group = SymmetryGroup::Full;
   std::function<std::string(int)> levelPath;  // the file for compact level g
   std::function<void(int)> onLevel;           // after each level is reduced (crash points)
+  int threads = 1;                            // for the classes of a level's nodes
+  // What the stage's vectors may hold (MemoryPlan::compactLevels); past it,
+  // Error (Limit) naming the level and the memory it needed.
+  uint64_t memoryLimit = UINT64_MAX;
   // Checked at each level (Error Cancelled); none: never.
   const Interrupter* interrupter = nullptr;
 };

@@ -10,10 +10,13 @@
 #include <fstream>
 #include <iterator>
 
+#include "core/error.h"
+#include "core/symmetry.h"
 #include "formats/compact.h"
 #include "formats/mesh/mesh.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
+#include "pipeline/compact_stage.h"
 #include "tests/support/meshes.h"
 
 namespace svodag {
@@ -117,6 +120,49 @@ TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
   EXPECT_EQ(bytesOf(small.output), bytesOf(o.output));
   const SvdagFile file = SvdagFile::open(small.output);  // every byte validated
   EXPECT_EQ(file.contents().symmetryGroup, 48);
+}
+
+// The stage on its own, over levels in memory: the levels of encodeCompact
+// (the in-memory reduction), and a clear Limit error past its memory.
+TEST_F(CompactBuild, StageGivesTheInMemoryEncodingAndHoldsItsLimit) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 8;
+  o.output = scratch("stage.svdag");
+  buildInMemory(o);
+  const SvdagFile file = SvdagFile::open(o.output);
+  const DagView& dag = file.contents().dag;
+  std::vector<LevelSource> plain;
+  for (const auto& level : dag.interior)
+    plain.push_back({{reinterpret_cast<const uint8_t*>(level.data()), level.size_bytes()},
+                     {},
+                     interiorNodeCount(level)});
+  plain.push_back({{reinterpret_cast<const uint8_t*>(dag.leaves.data()), dag.leaves.size_bytes()},
+                   {},
+                   dag.leaves.size()});
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
+    CompactStageOptions options;
+    options.group = group;
+    options.threads = 2;
+    options.levelPath = [&](int g) { return scratch("stage-level-" + std::to_string(g)); };
+    const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+    const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
+    ASSERT_EQ(compacted.levels.size(), expected.levels.size());
+    for (size_t l = 0; l < expected.levels.size(); ++l) {
+      const auto bytes = bytesOf(compacted.levels[l].file);
+      EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
+          << "level " << l << ", group " << groupSize(group);
+      EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
+    }
+    options.memoryLimit = compacted.peakBytes - 1;
+    try {
+      compactMergedLevels(dag.depth, plain, options);
+      ADD_FAILURE() << "a limit below the stage's need was not refused";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Limit);
+      EXPECT_NE(std::string(e.what()).find("give more --memory"), std::string::npos) << e.what();
+    }
+  }
 }
 
 }  // namespace svodag

@@ -391,6 +391,8 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
     crashPoint("compact-level");
     c.interrupter.check("after reducing level " + std::to_string(g));
   };
+  options.threads = c.threads;
+  options.memoryLimit = c.memory.compactLevels;
   options.interrupter = &c.interrupter;
   const CompactedDag compacted = compactMergedLevels(c.grid.depth, plain, options);
   c.progress.endStage();
@@ -414,11 +416,7 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                  "writing " + c.options.output);
   c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
-  writeSvdagLevels(
-      c.options.output, c.grid.depth, levels, c.transform, report.voxels,
-      buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
-                    report.skippedTriangles, report.voxels),
-      {.flushToDisk = true,
+  WriteOptions write{.flushToDisk = true,
        .afterSection =
            [&] {
              crashPoint("write-section");
@@ -435,8 +433,12 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                                                  c.work.root() + " keeps the finished work)");
              c.journal.append(
                  DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
-           },
-       .symmetryGroup = c.options.symmetry});
+           }};
+  write.symmetryGroup = c.options.symmetry;
+  writeSvdagLevels(c.options.output, c.grid.depth, levels, c.transform, report.voxels,
+                   buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
+                                 report.skippedTriangles, report.voxels),
+                   write);
   crashPoint("output-renamed");
   report.fileBytes = std::filesystem::file_size(c.options.output);
   c.progress.advance();
