@@ -158,9 +158,10 @@ NodeKey keyOf(uint8_t mask, const SymChild* kids) {
   return key;
 }
 
-// The node t(node), its references normalized against `stabBelow`.
-NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
-                       std::span<const uint64_t> stabBelow) {
+// The node t(node), its references normalized by their stabilizers:
+// stabilizerOf(slot) for the child in slot `slot`.
+template <class StabilizerOf>
+NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids, StabilizerOf stabilizerOf) {
   const Tables& tab = tables();
   std::array<uint64_t, 8> at{};
   uint32_t newMask = 0;
@@ -169,9 +170,10 @@ NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
     if (!(mask >> o & 1)) continue;
     const int q = tab.octant[t][o];
     newMask |= 1u << q;
-    const SymChild& kid = kids[slot++];
+    const SymChild& kid = kids[slot];
     at[q] = uint64_t(kid.node) << 8 |
-            normalizedTransform(tab.compose[t][kid.transform], stabBelow[kid.node]);
+            normalizedTransform(tab.compose[t][kid.transform], stabilizerOf(slot));
+    ++slot;
   }
   NodeKey key{};
   key[0] = newMask;
@@ -316,7 +318,8 @@ std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
       uint64_t stab = 0;
       for (int s = 0; s < G; ++s)
         if (tables().mask[s][level.masks[i]] == level.masks[i] &&
-            transformedKey(s, level.masks[i], kids, stabs[l + 1]) == own)
+            transformedKey(s, level.masks[i], kids,
+                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) == own)
           stab |= uint64_t{1} << s;
       stabs[l].push_back(stab);
     }
@@ -391,9 +394,9 @@ LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
 }
 
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
-                      std::span<const uint64_t> stabBelow) {
+                      const uint64_t* kidStabilizers) {
   const auto c = classOf<NodeKey>(leastMaskTransforms(groupSize(group), mask), [&](int g) {
-    return transformedKey(g, mask, kids, stabBelow);
+    return transformedKey(g, mask, kids, [&](int slot) { return kidStabilizers[slot]; });
   });
   return {c.representative, c.transform, c.stabilizer};
 }
@@ -436,7 +439,9 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
       const uint8_t mask = uint8_t(childMaskOf(words[at]));
       const int n = std::popcount(mask);
       for (int c = 0; c < n; ++c) kids[c] = below[words[at + 1 + c]];
-      const NodeClass cls = classOfNode(group, mask, kids, stabBelow);
+      uint64_t kidStabilizers[8];
+      for (int c = 0; c < n; ++c) kidStabilizers[c] = stabBelow[kids[c].node];
+      const NodeClass cls = classOfNode(group, mask, kids, kidStabilizers);
       reps.push_back(cls.representative);
       transforms.push_back(cls.transform);
       stabs.push_back(cls.stabilizer);
@@ -576,7 +581,8 @@ std::string findSymmetricMinimalityFault(const SymDag& dag) {
       const NodeKey own = keyOf(level.masks[i], kids);
       for (int g = 1; g < G; ++g)
         if (tables().mask[g][level.masks[i]] <= level.masks[i] &&
-            transformedKey(g, level.masks[i], kids, stabs[l + 1]) < own)
+            transformedKey(g, level.masks[i], kids,
+                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) < own)
           return node + " is not the least of its class (transform " + std::to_string(g) +
                  " gives a smaller node)";
       if (i > 0 && !(previous < own))

@@ -92,9 +92,9 @@ struct NodeClass {
   uint64_t stabilizer = 0;
 };
 // `kids`: the node's children as classes of the level below (canonical
-// index, transform), in octant order; `stabBelow`: that level's stabilizers.
+// index, transform), in octant order, and their classes' stabilizers.
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
-                      std::span<const uint64_t> stabBelow);
+                      const uint64_t* kidStabilizers);
 
 // The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
 // that findSymmetricMinimalityFault accepts). A few bytes of reduced DAG can

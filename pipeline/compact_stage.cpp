@@ -92,9 +92,12 @@ class NodeStarts {
 
 // What the level above needs of a reduced level: each plain node's class
 // (by ordinal), where the plain nodes start, and the classes' stabilizers.
+// In a map's transform byte: the class has a stabilizer beyond the identity.
+constexpr uint8_t kSymmetric = 0x80;
+
 struct ClassMap {
-  std::vector<uint32_t> node;  // canonical index of each plain node's class
-  std::vector<uint8_t> transform;
+  std::vector<uint32_t> node;        // canonical index of each plain node's class
+  std::vector<uint8_t> transform;    // below 48, | kSymmetric
   NodeStarts starts;                 // interior levels only
   std::vector<uint64_t> stabilizer;  // by canonical index
   uint64_t bytes() const { return node.size() * 5 + starts.bytes() + stabilizer.size() * 8; }
@@ -211,7 +214,7 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
     for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
       const LeafClass c = classOfLeaf(group, masks[i]);
       least[i] = c.representative;
-      map.transform[i] = c.transform;
+      map.transform[i] = uint8_t(c.transform | (c.stabilizer != 1 ? kSymmetric : 0));
       stabilizer[i] = c.stabilizer;
     }
   });
@@ -237,6 +240,7 @@ constexpr size_t kBatchNodes = 16384;
 struct PlainNode {
   uint8_t mask = 0;
   SymChild kids[8];
+  uint64_t stabilizers[8];
 };
 
 // An interior level's classes over the reduced level below (`below`), and
@@ -267,7 +271,10 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
         const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
         if (ordinal >= below.node.size())
           throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
-        node.kids[c] = {below.node[ordinal], below.transform[ordinal]};
+        const uint8_t transform = below.transform[ordinal];
+        node.kids[c] = {below.node[ordinal], uint8_t(transform & ~kSymmetric)};
+        // Most classes are their own image under no transform but the identity.
+        node.stabilizers[c] = transform & kSymmetric ? below.stabilizer[node.kids[c].node] : 1;
       }
       map.starts.add(word);
       word += 1 + uint64_t(n);
@@ -277,11 +284,11 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
     const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
     onThreads(threads, [&](int t) {
       for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i)
-        classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, below.stabilizer);
+        classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
     });
     for (const NodeClass& cls : classes) {
       id.push_back(folder.add(cls.representative, cls.stabilizer));
-      map.transform.push_back(cls.transform);
+      map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
     }
   }
   map.starts.finish();
@@ -409,8 +416,8 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
     throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
   CompactLevelFile file(options.levelPath(0));
   const uint32_t root[1] = {0};
-  encodeCompactLevel(pending.level, options.group, map.transform[0], root, referenceOf,
-                     [&](std::span<const uint8_t> piece) { file.write(piece); });
+  encodeCompactLevel(pending.level, options.group, uint8_t(map.transform[0] & ~kSymmetric), root,
+                     referenceOf, [&](std::span<const uint8_t> piece) { file.write(piece); });
   out.levels[0] = file.commit(1);
   out.peakBytes = peak;
   return out;
