@@ -84,6 +84,16 @@ TEST_F(CompactBuild, BunnyEqualsTheConvertedPlainBuild) {
     expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group);
 }
 
+// The smallest grids: the root level directly above the leaves, and one between.
+TEST_F(CompactBuild, TinyGridsEqualTheConvertedPlainBuild) {
+  for (int depth : {3, 4}) {
+    BuildOptions o;
+    o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+    o.depth = depth;
+    expectConvertBytes(o, "tiny-" + std::to_string(depth), SymmetryGroup::Full);
+  }
+}
+
 // Symmetric shapes: many nodes equal to their own mirror images (stabilizers
 // above one), the case where a reference's transform has a choice.
 TEST_F(CompactBuild, SymmetricShapesSurfaceAndSolid) {
