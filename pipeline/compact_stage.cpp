@@ -90,11 +90,11 @@ class NodeStarts {
   std::vector<uint32_t> before_;
 };
 
-// What the level above needs of a reduced level: each plain node's class
-// (by ordinal), where the plain nodes start, and the classes' stabilizers.
 // In a map's transform byte: the class has a stabilizer beyond the identity.
 constexpr uint8_t kSymmetric = 0x80;
 
+// What the level above needs of a reduced level: each plain node's class
+// (by ordinal), where the plain nodes start, and the classes' stabilizers.
 struct ClassMap {
   std::vector<uint32_t> node;        // canonical index of each plain node's class
   std::vector<uint8_t> transform;    // below 48, | kSymmetric
