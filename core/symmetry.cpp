@@ -77,6 +77,7 @@ struct Tables {
   uint8_t compose[kGroupMax][kGroupMax];
   uint8_t inverse[kGroupMax];
   uint8_t mask[kGroupMax][256];  // a child mask under t
+  uint8_t slot[256][8];          // octant o's child slot in a node of child mask m
 
   Tables() {
     for (int t = 0; t < kGroupMax; ++t) {
@@ -111,6 +112,8 @@ struct Tables {
         }
       if (!found) throw Error(ErrorKind::Internal, "symmetry: no axis swaps give a permutation");
     }
+    for (int m = 0; m < 256; ++m)
+      for (int o = 0; o < 8; ++o) slot[m][o] = uint8_t(std::popcount(unsigned(m) & ((1u << o) - 1)));
     for (int t = 0; t < kGroupMax; ++t)
       for (int m = 0; m < 256; ++m) {
         mask[t][m] = 0;
@@ -194,6 +197,21 @@ struct ClassOf {
 };
 
 // `candidates`: the transforms that may give the least image.
+// From `least`, the transforms that give the representative: the least
+// transform back onto the node, and the representative's stabilizer.
+template <class Key>
+void setTransformAndStabilizer(uint64_t least, ClassOf<Key>& out) {
+  const Tables& tab = tables();
+  const int g0 = std::countr_zero(least);
+  int transform = kGroupMax;
+  for (uint64_t a = least; a; a &= a - 1) {
+    const int g = std::countr_zero(a);
+    transform = std::min<int>(transform, tab.inverse[g]);
+    out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
+  }
+  out.transform = uint8_t(transform);
+}
+
 template <class Key, class Image>
 ClassOf<Key> classOf(uint64_t candidates, Image image) {
   const Tables& tab = tables();
@@ -209,14 +227,7 @@ ClassOf<Key> classOf(uint64_t candidates, Image image) {
       least |= uint64_t{1} << g;
     }
   }
-  const int g0 = std::countr_zero(least);
-  int transform = kGroupMax;
-  for (uint64_t a = least; a; a &= a - 1) {
-    const int g = std::countr_zero(a);
-    transform = std::min<int>(transform, tab.inverse[g]);
-    out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
-  }
-  out.transform = uint8_t(transform);
+  setTransformAndStabilizer(least, out);
   return out;
 }
 
@@ -393,11 +404,41 @@ LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
   return {c.representative, c.transform, c.stabilizer};
 }
 
+// classOf for an interior node, comparing each candidate's image with the
+// least so far child by child and dropping it at the first greater child:
+// every candidate gives the same (least) mask, so the children decide.
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
                       const uint64_t* kidStabilizers) {
-  const auto c = classOf<NodeKey>(leastMaskTransforms(groupSize(group), mask), [&](int g) {
-    return transformedKey(g, mask, kids, [&](int slot) { return kidStabilizers[slot]; });
-  });
+  const Tables& tab = tables();
+  ClassOf<NodeKey> c;
+  uint64_t least = 0;  // transforms giving the representative
+  for (uint64_t left = leastMaskTransforms(groupSize(group), mask); left; left &= left - 1) {
+    const int g = std::countr_zero(left);
+    const uint8_t* sourceOctant = tab.octant[tab.inverse[g]];
+    uint64_t image[8];
+    int order = least == 0 ? -1 : 0;  // the image against the least: -1 less, 0 equal so far
+    int k = 0;
+    for (uint32_t m = tab.mask[g][mask]; m; m &= m - 1, ++k) {
+      const int slot = tab.slot[mask][sourceOctant[std::countr_zero(m)]];
+      const SymChild& kid = kids[slot];
+      image[k] = uint64_t(kid.node) << 8 |
+                 normalizedTransform(tab.compose[g][kid.transform], kidStabilizers[slot]);
+      if (order == 0 && image[k] != c.representative[1 + k]) {
+        if (image[k] > c.representative[1 + k]) break;
+        order = -1;
+      }
+    }
+    if (order == 0 && k < std::popcount(mask)) continue;  // greater: left the loop early
+    if (order == 0) {
+      least |= uint64_t{1} << g;
+      continue;
+    }
+    c.representative = {};
+    c.representative[0] = tab.mask[g][mask];
+    std::copy(image, image + k, c.representative.begin() + 1);
+    least = uint64_t{1} << g;
+  }
+  setTransformAndStabilizer(least, c);
   return {c.representative, c.transform, c.stabilizer};
 }
 
