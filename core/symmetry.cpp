@@ -113,7 +113,8 @@ struct Tables {
       if (!found) throw Error(ErrorKind::Internal, "symmetry: no axis swaps give a permutation");
     }
     for (int m = 0; m < 256; ++m)
-      for (int o = 0; o < 8; ++o) slot[m][o] = uint8_t(std::popcount(unsigned(m) & ((1u << o) - 1)));
+      for (int o = 0; o < 8; ++o)
+        slot[m][o] = uint8_t(std::popcount(unsigned(m) & ((1u << o) - 1)));
     for (int t = 0; t < kGroupMax; ++t)
       for (int m = 0; m < 256; ++m) {
         mask[t][m] = 0;

@@ -104,8 +104,8 @@ std::vector<std::vector<uint32_t>> storedOrder(const SymDag& dag) {
   std::vector<std::vector<uint32_t>> order(levels);
   order[0] = {0};
   for (int l = 1; l < levels; ++l)
-    order[l] = compactStoredOrder(
-        l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount(), dag.interior[l - 1]);
+    order[l] = compactStoredOrder(l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount(),
+                                  dag.interior[l - 1]);
   return order;
 }
 
@@ -149,8 +149,8 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   for (const SymChild& c : level.children) ++needing[bitsFor(valueOf(c))];
   const std::array<uint8_t, 3> widths = chooseWidths(needing);
 
-  std::vector<uint8_t> bytes = {
-      widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform, 0, 0, 0};
+  std::vector<uint8_t> bytes = {widths[0],     widths[1], widths[2], uint8_t(groupSize(group)),
+                                rootTransform, 0,         0,         0};
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (uint32_t i : order) {
@@ -200,9 +200,11 @@ CompactLevels encodeCompact(const SymDag& dag) {
   }
   for (int l = levels - 2; l >= 0; --l) {
     std::vector<uint8_t>& bytes = out.levels[l];
-    referenceOf = encodeCompactLevel(
-        dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0), order[l], referenceOf,
-        [&](std::span<const uint8_t> piece) { bytes.insert(bytes.end(), piece.begin(), piece.end()); });
+    referenceOf =
+        encodeCompactLevel(dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0),
+                           order[l], referenceOf, [&](std::span<const uint8_t> piece) {
+                             bytes.insert(bytes.end(), piece.begin(), piece.end());
+                           });
     out.nodes[l] = dag.interior[l].nodeCount();
   }
   return out;

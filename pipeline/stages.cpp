@@ -383,9 +383,7 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
   c.progress.beginStage("compact", uint64_t(c.grid.depth - 1), "levels");
   CompactStageOptions options;
   options.group = SymmetryGroup(c.options.symmetry);
-  options.levelPath = [&](int g) {
-    return c.work.scratch("compact-" + std::to_string(g));
-  };
+  options.levelPath = [&](int g) { return c.work.scratch("compact-" + std::to_string(g)); };
   options.onLevel = [&](int g) {
     c.progress.advance();
     crashPoint("compact-level");
@@ -416,24 +414,24 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                  "writing " + c.options.output);
   c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
-  WriteOptions write{.flushToDisk = true,
-       .afterSection =
-           [&] {
-             crashPoint("write-section");
-             c.interrupter.check("while writing " + c.options.output);
-           },
-       .beforeRename =
-           [&](uint64_t headerChecksum, uint64_t bytes) {
-             // The command checked the output at its start; another build
-             // with its own work directory may have written it since.
-             if (!c.options.force && fs::exists(c.options.output))
-               throw Error(ErrorKind::Usage, c.options.output +
-                                                 ": exists already (written while this build ran); "
-                                                 "give --force to replace it (" +
-                                                 c.work.root() + " keeps the finished work)");
-             c.journal.append(
-                 DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
-           }};
+  WriteOptions write{
+      .flushToDisk = true,
+      .afterSection =
+          [&] {
+            crashPoint("write-section");
+            c.interrupter.check("while writing " + c.options.output);
+          },
+      .beforeRename =
+          [&](uint64_t headerChecksum, uint64_t bytes) {
+            // The command checked the output at its start; another build
+            // with its own work directory may have written it since.
+            if (!c.options.force && fs::exists(c.options.output))
+              throw Error(ErrorKind::Usage, c.options.output +
+                                                ": exists already (written while this build ran); "
+                                                "give --force to replace it (" +
+                                                c.work.root() + " keeps the finished work)");
+            c.journal.append(DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
+          }};
   write.symmetryGroup = c.options.symmetry;
   writeSvdagLevels(c.options.output, c.grid.depth, levels, c.transform, report.voxels,
                    buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
