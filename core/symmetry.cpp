@@ -26,12 +26,58 @@ std::array<int, 3> transformCoords(int t, std::array<int, 3> c, int n) {
   return out;
 }
 
+// Swaps bit k and bit k + d of x for every bit k set in m.
+constexpr uint64_t deltaSwap(uint64_t x, uint64_t m, int d) {
+  const uint64_t t = (x ^ (x >> d)) & m;
+  return x ^ t ^ (t << d);
+}
+
+// A brick's bits moved as whole words (docs/format.md section 2: bit index
+// x0 | y0<<1 | z0<<2 | x1<<3 | y1<<4 | z1<<5): a mirror flips two index
+// bits, an axis swap exchanges two pairs of them, each a delta swap.
+struct IndexBitMove {
+  uint64_t mask = 0;
+  int delta = 0;
+};
+// Flip index bit i: positions with bit i clear, moved by 1 << i.
+constexpr IndexBitMove flipOf(int i) {
+  IndexBitMove m{0, 1 << i};
+  for (int k = 0; k < 64; ++k)
+    if (!(k >> i & 1)) m.mask |= uint64_t{1} << k;
+  return m;
+}
+// Exchange index bits i < j: positions with bit i set and bit j clear.
+constexpr IndexBitMove exchangeOf(int i, int j) {
+  IndexBitMove m{0, (1 << j) - (1 << i)};
+  for (int k = 0; k < 64; ++k)
+    if ((k >> i & 1) && !(k >> j & 1)) m.mask |= uint64_t{1} << k;
+  return m;
+}
+constexpr IndexBitMove kFlip[6] = {flipOf(0), flipOf(1), flipOf(2),
+                                   flipOf(3), flipOf(4), flipOf(5)};
+constexpr int kAxisPairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+constexpr IndexBitMove kExchange[3][2] = {{exchangeOf(0, 1), exchangeOf(3, 4)},
+                                          {exchangeOf(0, 2), exchangeOf(3, 5)},
+                                          {exchangeOf(1, 2), exchangeOf(4, 5)}};
+
+uint64_t mirrorAxis(uint64_t mask, int axis) {
+  mask = deltaSwap(mask, kFlip[axis].mask, kFlip[axis].delta);
+  return deltaSwap(mask, kFlip[axis + 3].mask, kFlip[axis + 3].delta);
+}
+uint64_t swapAxes(uint64_t mask, int pair) {
+  for (const IndexBitMove& m : kExchange[pair]) mask = deltaSwap(mask, m.mask, m.delta);
+  return mask;
+}
+
 struct Tables {
   uint8_t octant[kGroupMax][8];
   uint8_t brickBit[kGroupMax][64];
+  // Per axis permutation, the axis swaps (kAxisPairs, -1: none) that make it.
+  int8_t permutationSwaps[6][2];
   uint8_t compose[kGroupMax][kGroupMax];
   uint8_t inverse[kGroupMax];
   uint8_t mask[kGroupMax][256];  // a child mask under t
+  uint8_t slot[256][8];          // octant o's child slot in a node of child mask m
 
   Tables() {
     for (int t = 0; t < kGroupMax; ++t) {
@@ -48,6 +94,27 @@ struct Tables {
                                  (c[1] >> 1) << 4 | (c[2] >> 1) << 5);
       }
     }
+    // The swaps of each permutation, found against the bit tables (the
+    // moves are linear in the bits: the 64 single bits decide).
+    for (int p = 0; p < 6; ++p) {
+      bool found = false;
+      for (int a = -1; a < 3 && !found; ++a)
+        for (int b = -1; b < 3 && !found; ++b) {
+          bool same = true;
+          for (int bit = 0; bit < 64 && same; ++bit) {
+            uint64_t m = uint64_t{1} << bit;
+            if (a >= 0) m = swapAxes(m, a);
+            if (b >= 0) m = swapAxes(m, b);
+            same = m == uint64_t{1} << brickBit[8 * p][bit];
+          }
+          if (same) permutationSwaps[p][0] = int8_t(a), permutationSwaps[p][1] = int8_t(b);
+          found = same;
+        }
+      if (!found) throw Error(ErrorKind::Internal, "symmetry: no axis swaps give a permutation");
+    }
+    for (int m = 0; m < 256; ++m)
+      for (int o = 0; o < 8; ++o)
+        slot[m][o] = uint8_t(std::popcount(unsigned(m) & ((1u << o) - 1)));
     for (int t = 0; t < kGroupMax; ++t)
       for (int m = 0; m < 256; ++m) {
         mask[t][m] = 0;
@@ -85,9 +152,7 @@ uint8_t normalizedTransform(int t, uint64_t stabilizer) {
   return uint8_t(best);
 }
 
-// An interior node as compared: child mask, then child << 8 | transform in
-// octant order, zero-padded (equal masks imply equal lengths).
-using NodeKey = std::array<uint64_t, 9>;
+using NodeKey = SymNodeKey;
 
 NodeKey keyOf(uint8_t mask, const SymChild* kids) {
   NodeKey key{};
@@ -97,9 +162,10 @@ NodeKey keyOf(uint8_t mask, const SymChild* kids) {
   return key;
 }
 
-// The node t(node), its references normalized against `stabBelow`.
-NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
-                       const std::vector<uint64_t>& stabBelow) {
+// The node t(node), its references normalized by their stabilizers:
+// stabilizerOf(slot) for the child in slot `slot`.
+template <class StabilizerOf>
+NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids, StabilizerOf stabilizerOf) {
   const Tables& tab = tables();
   std::array<uint64_t, 8> at{};
   uint32_t newMask = 0;
@@ -108,9 +174,10 @@ NodeKey transformedKey(int t, uint8_t mask, const SymChild* kids,
     if (!(mask >> o & 1)) continue;
     const int q = tab.octant[t][o];
     newMask |= 1u << q;
-    const SymChild& kid = kids[slot++];
+    const SymChild& kid = kids[slot];
     at[q] = uint64_t(kid.node) << 8 |
-            normalizedTransform(tab.compose[t][kid.transform], stabBelow[kid.node]);
+            normalizedTransform(tab.compose[t][kid.transform], stabilizerOf(slot));
+    ++slot;
   }
   NodeKey key{};
   key[0] = newMask;
@@ -131,6 +198,21 @@ struct ClassOf {
 };
 
 // `candidates`: the transforms that may give the least image.
+// From `least`, the transforms that give the representative: the least
+// transform back onto the node, and the representative's stabilizer.
+template <class Key>
+void setTransformAndStabilizer(uint64_t least, ClassOf<Key>& out) {
+  const Tables& tab = tables();
+  const int g0 = std::countr_zero(least);
+  int transform = kGroupMax;
+  for (uint64_t a = least; a; a &= a - 1) {
+    const int g = std::countr_zero(a);
+    transform = std::min<int>(transform, tab.inverse[g]);
+    out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
+  }
+  out.transform = uint8_t(transform);
+}
+
 template <class Key, class Image>
 ClassOf<Key> classOf(uint64_t candidates, Image image) {
   const Tables& tab = tables();
@@ -146,14 +228,7 @@ ClassOf<Key> classOf(uint64_t candidates, Image image) {
       least |= uint64_t{1} << g;
     }
   }
-  const int g0 = std::countr_zero(least);
-  int transform = kGroupMax;
-  for (uint64_t a = least; a; a &= a - 1) {
-    const int g = std::countr_zero(a);
-    transform = std::min<int>(transform, tab.inverse[g]);
-    out.stabilizer |= uint64_t{1} << tab.compose[g][tab.inverse[g0]];
-  }
-  out.transform = uint8_t(transform);
+  setTransformAndStabilizer(least, out);
   return out;
 }
 
@@ -163,7 +238,7 @@ uint64_t allOf(int groupSize) {
 
 // The transforms under which `mask` becomes the least mask: the only ones
 // that can give a node's least image (the mask is compared first).
-uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
+uint64_t leastMaskTransformsOf(int groupSize, uint8_t mask) {
   const Tables& tab = tables();
   uint8_t least = 0xff;
   uint64_t out = 0;
@@ -173,6 +248,20 @@ uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
     if (m == least) out |= uint64_t{1} << g;
   }
   return out;
+}
+
+// The same, from a table per group: every node of a reduction asks.
+uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
+  using Table = std::array<uint64_t, 256>;
+  static const std::array<Table, 2> table = [] {
+    std::array<Table, 2> out{};
+    for (int m = 0; m < 256; ++m) {
+      out[0][m] = leastMaskTransformsOf(int(SymmetryGroup::Reflections), uint8_t(m));
+      out[1][m] = leastMaskTransformsOf(int(SymmetryGroup::Full), uint8_t(m));
+    }
+    return out;
+  }();
+  return table[groupSize == int(SymmetryGroup::Full)][mask];
 }
 
 // Indices 0..n-1 of `keys` grouped by equal key, groups ascending: the
@@ -199,10 +288,31 @@ void appendNode(SymLevel& level, const NodeKey& key) {
   level.firstChild.push_back(level.children.size());
 }
 
+// A brick under permutation p (transform 8p).
+uint64_t permuteBrick(int p, uint64_t mask) {
+  for (int8_t swap : tables().permutationSwaps[p])
+    if (swap >= 0) mask = swapAxes(mask, swap);
+  return mask;
+}
+
+// The brick under every transform of the group, a few word moves each.
+void brickImages(int groupSize, uint64_t mask, uint64_t* images) {
+  for (int p = 0; p < groupSize / 8; ++p) {
+    uint64_t* out = images + 8 * p;
+    out[0] = permuteBrick(p, mask);
+    out[1] = mirrorAxis(out[0], 0);
+    out[2] = mirrorAxis(out[0], 1);
+    out[3] = mirrorAxis(out[1], 1);
+    for (int r = 0; r < 4; ++r) out[4 + r] = mirrorAxis(out[r], 2);
+  }
+}
+
 uint64_t brickStabilizer(int groupSize, uint64_t mask) {
+  uint64_t images[kGroupMax];
+  brickImages(groupSize, mask, images);
   uint64_t stab = 0;
   for (int s = 0; s < groupSize; ++s)
-    if (transformBrick(s, mask) == mask) stab |= uint64_t{1} << s;
+    if (images[s] == mask) stab |= uint64_t{1} << s;
   return stab;
 }
 
@@ -220,7 +330,8 @@ std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
       uint64_t stab = 0;
       for (int s = 0; s < G; ++s)
         if (tables().mask[s][level.masks[i]] == level.masks[i] &&
-            transformedKey(s, level.masks[i], kids, stabs[l + 1]) == own)
+            transformedKey(s, level.masks[i], kids,
+                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) == own)
           stab |= uint64_t{1} << s;
       stabs[l].push_back(stab);
     }
@@ -275,11 +386,10 @@ int transformBits(SymmetryGroup group) { return group == SymmetryGroup::Full ? 6
 int transformOctant(int t, int octant) { return tables().octant[t][octant]; }
 
 uint64_t transformBrick(int t, uint64_t mask) {
-  if (t == 0) return mask;
-  const uint8_t* to = tables().brickBit[t];
-  uint64_t out = 0;
-  for (; mask; mask &= mask - 1) out |= uint64_t{1} << to[std::countr_zero(mask)];
-  return out;
+  mask = permuteBrick(t / 8, mask);
+  for (int axis = 0; axis < 3; ++axis)
+    if (t >> axis & 1) mask = mirrorAxis(mask, axis);
+  return mask;
 }
 
 int transformBrickBit(int t, int bit) { return tables().brickBit[t][bit]; }
@@ -288,8 +398,52 @@ int composeTransforms(int a, int b) { return tables().compose[a][b]; }
 
 int inverseTransform(int t) { return tables().inverse[t]; }
 
+LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
+  uint64_t images[kGroupMax];
+  brickImages(groupSize(group), mask, images);
+  const auto c = classOf<uint64_t>(allOf(groupSize(group)), [&](int g) { return images[g]; });
+  return {c.representative, c.transform, c.stabilizer};
+}
+
+// classOf for an interior node, comparing each candidate's image with the
+// least so far child by child and dropping it at the first greater child:
+// every candidate gives the same (least) mask, so the children decide.
+NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
+                      const uint64_t* kidStabilizers) {
+  const Tables& tab = tables();
+  ClassOf<NodeKey> c;
+  uint64_t least = 0;  // transforms giving the representative
+  for (uint64_t left = leastMaskTransforms(groupSize(group), mask); left; left &= left - 1) {
+    const int g = std::countr_zero(left);
+    const uint8_t* sourceOctant = tab.octant[tab.inverse[g]];
+    uint64_t image[8];
+    int order = least == 0 ? -1 : 0;  // the image against the least: -1 less, 0 equal so far
+    int k = 0;
+    for (uint32_t m = tab.mask[g][mask]; m; m &= m - 1, ++k) {
+      const int slot = tab.slot[mask][sourceOctant[std::countr_zero(m)]];
+      const SymChild& kid = kids[slot];
+      image[k] = uint64_t(kid.node) << 8 |
+                 normalizedTransform(tab.compose[g][kid.transform], kidStabilizers[slot]);
+      if (order == 0 && image[k] != c.representative[1 + k]) {
+        if (image[k] > c.representative[1 + k]) break;
+        order = -1;
+      }
+    }
+    if (order == 0 && k < std::popcount(mask)) continue;  // greater: left the loop early
+    if (order == 0) {
+      least |= uint64_t{1} << g;
+      continue;
+    }
+    c.representative = {};
+    c.representative[0] = tab.mask[g][mask];
+    std::copy(image, image + k, c.representative.begin() + 1);
+    least = uint64_t{1} << g;
+  }
+  setTransformAndStabilizer(least, c);
+  return {c.representative, c.transform, c.stabilizer};
+}
+
 SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
-  const int G = groupSize(group);
   SymDag out;
   out.depth = dag.depth;
   out.group = group;
@@ -302,15 +456,19 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
   {
     std::vector<uint64_t> reps(dag.leaves.size());
     std::vector<uint8_t> transforms(dag.leaves.size());
+    std::vector<uint64_t> stabs(dag.leaves.size());
     for (size_t i = 0; i < dag.leaves.size(); ++i) {
-      const uint64_t m = dag.leaves[i];
-      auto c = classOf<uint64_t>(allOf(G), [&](int g) { return transformBrick(g, m); });
+      const LeafClass c = classOfLeaf(group, dag.leaves[i]);
       reps[i] = c.representative;
       transforms[i] = c.transform;
+      stabs[i] = c.stabilizer;
     }
     const std::vector<uint32_t> rank = rankDistinct(reps, out.leaves);
-    for (size_t i = 0; i < reps.size(); ++i) below[i] = {rank[i], transforms[i]};
-    for (uint64_t m : out.leaves) stabBelow.push_back(brickStabilizer(G, m));
+    stabBelow.assign(out.leaves.size(), 0);
+    for (size_t i = 0; i < reps.size(); ++i) {
+      below[i] = {rank[i], transforms[i]};
+      stabBelow[rank[i]] = stabs[i];
+    }
   }
 
   for (int l = int(dag.interior.size()) - 1; l >= 0; --l) {
@@ -323,8 +481,9 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
       const uint8_t mask = uint8_t(childMaskOf(words[at]));
       const int n = std::popcount(mask);
       for (int c = 0; c < n; ++c) kids[c] = below[words[at + 1 + c]];
-      auto cls = classOf<NodeKey>(leastMaskTransforms(G, mask),
-                                  [&](int g) { return transformedKey(g, mask, kids, stabBelow); });
+      uint64_t kidStabilizers[8];
+      for (int c = 0; c < n; ++c) kidStabilizers[c] = stabBelow[kids[c].node];
+      const NodeClass cls = classOfNode(group, mask, kids, kidStabilizers);
       reps.push_back(cls.representative);
       transforms.push_back(cls.transform);
       stabs.push_back(cls.stabilizer);
@@ -464,7 +623,8 @@ std::string findSymmetricMinimalityFault(const SymDag& dag) {
       const NodeKey own = keyOf(level.masks[i], kids);
       for (int g = 1; g < G; ++g)
         if (tables().mask[g][level.masks[i]] <= level.masks[i] &&
-            transformedKey(g, level.masks[i], kids, stabs[l + 1]) < own)
+            transformedKey(g, level.masks[i], kids,
+                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) < own)
           return node + " is not the least of its class (transform " + std::to_string(g) +
                  " gives a smaller node)";
       if (i > 0 && !(previous < own))

@@ -13,6 +13,7 @@ add_library(svodag_pipeline
   cell_colours.cpp
   cluster.cpp
   colour_merge.cpp
+  compact_stage.cpp
   merge.cpp
   metadata.cpp
   octree_colours.cpp

@@ -27,6 +27,10 @@ struct MemoryPlan {
   // colour sums and cell colours take more per voxel (tileBytes): the
   // tiles' half is split, a quarter each. 0 without colour.
   uint64_t textures = 0;
+  // --encoding compact: the reduction of the merged levels (two reduced
+  // levels and one level's map at a time, pipeline/compact_stage.h). It runs
+  // alone after the merge, so it may take what the tiles and the merge took.
+  uint64_t compactLevels = 0;
 
   static MemoryPlan of(uint64_t budget, bool colour = false) {
     return {.total = budget,
@@ -34,7 +38,8 @@ struct MemoryPlan {
             .partitionBuffer = budget / 4,
             .tiles = colour ? budget / 4 : budget / 2,
             .mergeBuffers = budget / 4,
-            .textures = colour ? budget / 4 : 0};
+            .textures = colour ? budget / 4 : 0,
+            .compactLevels = budget / 4 * 3};
   }
   // Each tile's share when `tilesAtOnce` are built at once.
   uint64_t perTile(int tilesAtOnce) const {

@@ -32,6 +32,9 @@ struct BuildOptions {
   bool colour = true;
   int colourMaxError = 0;
   std::string textureReader;  // the texture module (pipeline/texture.h); empty: beside svodag
+  // 0: plain levels (version 1); 8 or 48: compact levels reduced under that
+  // group (version 2), the bytes `svodag convert --encoding compact` gives.
+  int symmetry = 0;
 
   // The tiled build only:
   uint64_t memoryBudget = 0;  // bytes; 0: defaultMemoryBudget()
@@ -72,6 +75,7 @@ struct MergePlanOptions {
   uint64_t memoryBudget = 0;
   std::string progress = "none";
   bool keepWork = false;
+  int symmetry = 0;                          // as BuildOptions::symmetry
   bool force = false;                        // replace an output that appears while the merge runs
   const Interrupter* interrupter = nullptr;  // as BuildOptions::interrupter
 };

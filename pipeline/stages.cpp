@@ -19,6 +19,7 @@
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 #include "pipeline/build_checks.h"
+#include "pipeline/compact_stage.h"
 #include "pipeline/metadata.h"
 #include "pipeline/json_text.h"
 #include "pipeline/progress.h"
@@ -527,6 +528,39 @@ std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
   return levels;
 }
 
+// Stage 4b, for compact levels: the merged levels reduced and encoded, into
+// levels/ beside them (a rerun merges again, so it reduces again).
+std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<LevelSource>& plain,
+                                      BuildReport& report) {
+  const uint64_t plainBytes = [&] {
+    uint64_t bytes = 0;
+    for (const LevelSource& level : plain)
+      bytes += level.file.empty() ? level.bytes.size() : fs::file_size(level.file);
+    return bytes;
+  }();
+  // The compact levels are smaller than the plain ones they come from.
+  checkFreeSpace(c.work.root(), plainBytes, "before reducing the merged levels");
+  checkDiskLimit(c.options.maxDisk, filesBytes({c.work.bins()}) + plainBytes, plainBytes,
+                 "before reducing the merged levels");
+  c.interrupter.check("before reducing the merged levels");
+  c.progress.beginStage("compact", uint64_t(c.grid.depth - 1), "levels");
+  CompactStageOptions options;
+  options.group = SymmetryGroup(c.options.symmetry);
+  options.levelPath = [&](int g) { return c.work.scratch("compact-" + std::to_string(g)); };
+  options.onLevel = [&](int g) {
+    c.progress.advance();
+    crashPoint("compact-level");
+    c.interrupter.check("after reducing level " + std::to_string(g));
+  };
+  options.threads = c.threads;
+  options.memoryLimit = c.memory.compactLevels;
+  options.interrupter = &c.interrupter;
+  const CompactedDag compacted = compactMergedLevels(c.grid.depth, plain, options);
+  c.progress.endStage();
+  report.dagNodes = compacted.nodes;
+  return compacted.levels;
+}
+
 // Stage 5: the file, atomically: it exists whole or not at all.
 // The journal says "done" with the file's header checksum and size before
 // the file is renamed into place: a run killed after the rename finds its
@@ -534,41 +568,46 @@ std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
 void writeStage(const BuildContext& c, const MergedDag& merged,
                 const std::vector<ColourLevelSource>& colourLevels,
                 const std::vector<SourceFile>& sources, BuildReport& report) {
+  std::vector<LevelSource> levels = merged.levels();
+  if (c.options.symmetry != 0) levels = compactStage(c, levels, report);
+  std::vector<std::string> levelFiles;
+  for (const LevelSource& level : levels)
+    if (!level.file.empty()) levelFiles.push_back(level.file);
   const std::string outputDir = std::filesystem::path(c.options.output).parent_path().string();
   std::vector<std::string> colourFiles;
   for (const ColourLevelSource& level : colourLevels) colourFiles.push_back(level.file);
   checkFreeSpace(outputDir.empty() ? "." : outputDir,
-                 filesBytes(merged.levelFiles) + filesBytes(colourFiles) + (1u << 20),
+                 filesBytes(levelFiles) + filesBytes(colourFiles) + (1u << 20),
                  "writing " + c.options.output);
   c.interrupter.check("before writing " + c.options.output);
   c.progress.beginStage("write", 1, "files");
-  writeSvdagLevels(
-      c.options.output, c.grid.depth, merged.levels(), c.transform, report.voxels,
-      buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
-                    report.skippedTriangles, report.voxels),
-      {.flushToDisk = true,
-       .afterSection =
-           [&] {
-             crashPoint("write-section");
-             c.interrupter.check("while writing " + c.options.output);
-           },
-       .beforeRename =
-           [&](uint64_t headerChecksum, uint64_t bytes) {
-             // The command checked the output at its start; another build
-             // with its own work directory may have written it since.
-             if (!c.options.force && fs::exists(c.options.output))
-               throw Error(ErrorKind::Usage, c.options.output +
-                                                 ": exists already (written while this build ran); "
-                                                 "give --force to replace it (" +
-                                                 c.work.root() + " keeps the finished work)");
-             c.journal.append(
-                 DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
-           },
-       .symmetryGroup = 0,
-       // The colour levels go to the writer here (docs/colour.md): files of raw
-       // triples, one per level, root first; none without colour.
-       .colourLevels = colourLevels,
-       .colourMaxError = c.options.colourMaxError});
+  WriteOptions write{
+      .flushToDisk = true,
+      .afterSection =
+          [&] {
+            crashPoint("write-section");
+            c.interrupter.check("while writing " + c.options.output);
+          },
+      .beforeRename =
+          [&](uint64_t headerChecksum, uint64_t bytes) {
+            // The command checked the output at its start; another build
+            // with its own work directory may have written it since.
+            if (!c.options.force && fs::exists(c.options.output))
+              throw Error(ErrorKind::Usage, c.options.output +
+                                                ": exists already (written while this build ran); "
+                                                "give --force to replace it (" +
+                                                c.work.root() + " keeps the finished work)");
+            c.journal.append(DoneRecord{.headerChecksum = headerChecksum, .bytes = bytes}.fields());
+          }};
+  write.symmetryGroup = c.options.symmetry;
+  // The colour levels go to the writer here (docs/colour.md): files of raw
+  // triples, one per level, root first; none without colour.
+  write.colourLevels = colourLevels;
+  write.colourMaxError = c.options.colourMaxError;
+  writeSvdagLevels(c.options.output, c.grid.depth, levels, c.transform, report.voxels,
+                   buildMetadata(c.options, sources, c.grid.depth, c.transform, report.triangles,
+                                 report.skippedTriangles, report.voxels),
+                   write);
   crashPoint("output-renamed");
   report.fileBytes = std::filesystem::file_size(c.options.output);
   c.progress.advance();

@@ -29,6 +29,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/compact_stage_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/merge_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/partition_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/progress_test.cpp
@@ -98,6 +99,8 @@ add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME colour_resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
+add_test(NAME compact_build
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_build_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME cancel_resumes
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits

@@ -1,0 +1,178 @@
+// The compact stage of the tiled build (pipeline/compact_stage.h): a build
+// with compact levels must be the bytes of the plain build converted
+// (writeCompactSvdag, what `svodag convert --encoding compact` runs), for
+// every tiling, thread count, memory budget, fill and group.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "core/error.h"
+#include "core/symmetry.h"
+#include "formats/compact.h"
+#include "formats/mesh/mesh.h"
+#include "formats/svdag.h"
+#include "pipeline/build.h"
+#include "pipeline/compact_stage.h"
+#include "tests/support/meshes.h"
+
+namespace svodag {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string scratch(const std::string& name) {
+  return (fs::temp_directory_path() / ("svodag-compact-" + std::to_string(::getpid()) + "-" + name))
+      .string();
+}
+
+std::vector<char> bytesOf(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+class CompactBuild : public ::testing::Test {
+ protected:
+  void TearDown() override {
+    std::error_code error;
+    const std::string prefix = "svodag-compact-" + std::to_string(::getpid());
+    for (const auto& entry : fs::directory_iterator(fs::temp_directory_path(), error))
+      if (entry.path().filename().string().rfind(prefix, 0) == 0)
+        fs::remove_all(entry.path(), error);
+  }
+
+  // The plain file converted, then the compact build at every tile depth
+  // down to 1/512 of the grid, on 1 and 2 threads: the same bytes.
+  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group) {
+    o.output = scratch(name + "-plain.svdag");
+    buildInMemory(o);
+    const std::string converted = scratch(name + "-converted.svdag");
+    {
+      const SvdagFile plain = SvdagFile::open(o.output);
+      writeCompactSvdag(converted, plain.contents().dag, group, plain.contents().transform,
+                        plain.contents().metadataJson);
+    }
+    const auto expected = bytesOf(converted);
+    ASSERT_FALSE(expected.empty());
+    for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
+      for (int threads : {1, 2}) {
+        BuildOptions t = o;
+        t.symmetry = groupSize(group);
+        t.tileDepth = tileDepth;
+        t.threads = threads;
+        t.output = scratch(name + "-compact-" + std::to_string(tileDepth) + "-" +
+                           std::to_string(threads) + ".svdag");
+        build(t);
+        EXPECT_EQ(bytesOf(t.output), expected)
+            << name << ": group " << groupSize(group) << ", tile depth " << tileDepth << ", "
+            << threads << " threads";
+      }
+  }
+};
+
+}  // namespace
+
+TEST_F(CompactBuild, BunnyEqualsTheConvertedPlainBuild) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 8;
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
+    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group);
+}
+
+// The smallest grids: the root level directly above the leaves, and one between.
+TEST_F(CompactBuild, TinyGridsEqualTheConvertedPlainBuild) {
+  for (int depth : {3, 4}) {
+    BuildOptions o;
+    o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+    o.depth = depth;
+    expectConvertBytes(o, "tiny-" + std::to_string(depth), SymmetryGroup::Full);
+  }
+}
+
+// Symmetric shapes: many nodes equal to their own mirror images (stabilizers
+// above one), the case where a reference's transform has a choice.
+TEST_F(CompactBuild, SymmetricShapesSurfaceAndSolid) {
+  const std::string path = scratch("shapes.ply");
+  TriangleMesh m = testing::box({8, 8, 8}, {56, 56, 56});
+  const TriangleMesh ball = testing::sphere({32, 32, 32}, 20, 24, 48);
+  for (const auto& v : ball.vertices) m.vertices.push_back(v);
+  for (auto t : ball.triangles) {
+    for (auto& i : t) i += 8;
+    m.triangles.push_back(t);
+  }
+  writeBinaryPly(m, path);
+  for (const char* fill : {"surface", "solid"}) {
+    BuildOptions o;
+    o.inputs = {path};
+    o.depth = 7;
+    o.fill = fill;
+    expectConvertBytes(o, std::string("shapes-") + fill, SymmetryGroup::Full);
+  }
+}
+
+TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 10;
+  o.symmetry = 48;
+  o.output = scratch("budget-a.svdag");
+  build(o);
+  BuildOptions small = o;
+  small.output = scratch("budget-b.svdag");
+  small.memoryBudget = uint64_t{64} << 20;
+  small.threads = 1;
+  build(small);
+  EXPECT_EQ(bytesOf(small.output), bytesOf(o.output));
+  const SvdagFile file = SvdagFile::open(small.output);  // every byte validated
+  EXPECT_EQ(file.contents().symmetryGroup, 48);
+}
+
+// The stage on its own, over levels in memory: the levels of encodeCompact
+// (the in-memory reduction), and a clear Limit error past its memory.
+TEST_F(CompactBuild, StageGivesTheInMemoryEncodingAndHoldsItsLimit) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 8;
+  o.output = scratch("stage.svdag");
+  buildInMemory(o);
+  const SvdagFile file = SvdagFile::open(o.output);
+  const DagView& dag = file.contents().dag;
+  std::vector<LevelSource> plain;
+  for (const auto& level : dag.interior)
+    plain.push_back({{reinterpret_cast<const uint8_t*>(level.data()), level.size_bytes()},
+                     {},
+                     interiorNodeCount(level)});
+  plain.push_back({{reinterpret_cast<const uint8_t*>(dag.leaves.data()), dag.leaves.size_bytes()},
+                   {},
+                   dag.leaves.size()});
+  for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
+    CompactStageOptions options;
+    options.group = group;
+    options.threads = 2;
+    options.levelPath = [&](int g) { return scratch("stage-level-" + std::to_string(g)); };
+    const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+    const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
+    ASSERT_EQ(compacted.levels.size(), expected.levels.size());
+    for (size_t l = 0; l < expected.levels.size(); ++l) {
+      const auto bytes = bytesOf(compacted.levels[l].file);
+      EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
+          << "level " << l << ", group " << groupSize(group);
+      EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
+    }
+    options.memoryLimit = compacted.peakBytes - 1;
+    try {
+      compactMergedLevels(dag.depth, plain, options);
+      ADD_FAILURE() << "a limit below the stage's need was not refused";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Limit);
+      EXPECT_NE(std::string(e.what()).find("give more --memory"), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace svodag
