@@ -161,13 +161,18 @@ namespace {
 }
 }  // namespace
 
-namespace {
-// The directory (one attribute, `colour`, in this version) and the colour
-// sections, after the levels they count are validated.
 std::shared_ptr<const ColourAttribute> parseColour(
     const DagView& dag, const std::vector<std::span<const uint8_t>>& sections,
-    const SvdagPrefix& prefix, uint32_t directoryEntry, const std::vector<uint32_t>& countEntry,
-    const std::vector<uint32_t>& dataEntry, const std::string& name) {
+    const SvdagPrefix& prefix, const std::string& name) {
+  std::vector<uint32_t> countEntry(size_t(prefix.levelCount()), 0),
+      dataEntry(size_t(prefix.depth()) + 1, 0);
+  uint32_t directoryEntry = 0;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    const ExpectedSection& e = prefix.expected(i);
+    if (e.kind == colourfile::kDirectory) directoryEntry = uint32_t(i);
+    if (e.kind == colourfile::kCounts) countEntry[e.level] = uint32_t(i);
+    if (e.kind == colourfile::kData) dataEntry[e.level] = uint32_t(i);
+  }
   const std::span<const uint8_t> dir = sections[directoryEntry];
   const std::string where = "attribute directory";
   if (dir.size() != 8 + sizeof(colourfile::DirectoryEntry))
@@ -209,7 +214,6 @@ std::shared_ptr<const ColourAttribute> parseColour(
   return std::make_shared<const ColourAttribute>(
       ColourAttribute::parse(dag, dir.subspan(8), counts, data, items, name));
 }
-}  // namespace
 
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
                          bool expandCompact) {
@@ -247,20 +251,8 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   } else {
     out.dag = prefix.plainLevels();
   }
-  if (prefix.colour()) {
-    std::vector<uint32_t> countEntry(size_t(prefix.levelCount()), 0),
-        dataEntry(size_t(prefix.depth()) + 1, 0);
-    uint32_t directoryEntry = 0;
-    for (int i = 0; i < prefix.sectionCount(); ++i) {
-      const ExpectedSection& e = prefix.expected(i);
-      if (e.kind == colourfile::kDirectory) directoryEntry = uint32_t(i);
-      if (e.kind == colourfile::kCounts) countEntry[e.level] = uint32_t(i);
-      if (e.kind == colourfile::kData) dataEntry[e.level] = uint32_t(i);
-    }
-    out.colour =
-        parseColour(out.dag, sections, prefix, directoryEntry, countEntry, dataEntry, name);
-  }
-  out.metadataJson = prefix.checkMetadata(sections.back());
+  if (prefix.colour()) out.colour = parseColour(out.dag, sections, prefix, name);
+  out.metadataJson = prefix.checkMetadata(sections[size_t(prefix.metadataEntry())]);
   for (int l = 0; l < prefix.levelCount(); ++l)
     out.levelChecksums.push_back(prefix.entry(prefix.levelEntry(l)).checksum);
   out.fileBytes = bytes.size();

@@ -18,6 +18,7 @@
 namespace svodag {
 
 class ColourAttribute;  // formats/colour_attribute.h
+class SvdagPrefix;      // formats/svdag_prefix.h
 
 struct SvdagContents {
   DagView dag;  // views into the bytes that were parsed
@@ -56,6 +57,13 @@ std::string metadataFault(std::string_view text);
 // tracer in place needs, render/compact_trace.h).
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
                          bool expandCompact = true);
+// The colour attribute of a colour file (prefix.colour()) whose plain DAG
+// `dag` is validated: the directory and every colour section, `sections`
+// indexed by table entry (checkSection gave them). parseSvdag and the
+// Python level reader run it.
+std::shared_ptr<const ColourAttribute> parseColour(
+    const DagView& dag, const std::vector<std::span<const uint8_t>>& sections,
+    const SvdagPrefix& prefix, const std::string& name);
 
 // An open, validated file; the views in contents() live as long as it does.
 class SvdagFile {

@@ -54,6 +54,7 @@ class SvdagPrefix {
   int depth() const { return int(header_.depth); }
   int levelCount() const { return depth() - 1; }  // interior levels and the leaf level
   int sectionCount() const { return int(header_.sectionCount); }
+  int metadataEntry() const { return sectionCount() - 1; }  // the last, with colour or without
   WorldTransform transform() const;
   uint64_t tableEnd() const;
 

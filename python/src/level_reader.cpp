@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/svdag.h"
 
 namespace svodag::python {
 
@@ -44,18 +45,31 @@ LevelReader::LevelReader(std::unique_ptr<ByteSource> source, std::string name)
     prefix_->readTable(source_->read(kTableOffset, prefix_->tableEnd() - kTableOffset));
     for (int i = 0; i < prefix_->sectionCount(); ++i) prefix_->checkEntry(i);
     prefix_->checkEnd();
-    const int m = prefix_->levelCount();
+    const int m = prefix_->metadataEntry();
     const uint64_t from = prefix_->previousEnd(m);
     metadata_ = prefix_->checkMetadata(
         prefix_->checkSection(m, source_->read(from, prefix_->sectionEnd(m) - from)));
   });
   source_->throwIfChanged();
+  sections_.resize(size_t(prefix_->sectionCount()));
 }
 
 std::vector<uint64_t> LevelReader::nodesPerLevel() const {
   std::vector<uint64_t> nodes;
-  for (int l = 0; l < levelCount(); ++l) nodes.push_back(prefix_->entry(l).itemCount);
+  for (int l = 0; l < levelCount(); ++l)
+    nodes.push_back(prefix_->entry(prefix_->levelEntry(l)).itemCount);
   return nodes;
+}
+
+int LevelReader::lastEntry(int count) const {
+  // Level count-1's colour sections run to the next level, or to the metadata.
+  return count == levelCount() ? prefix_->metadataEntry() - 1 : prefix_->levelEntry(count) - 1;
+}
+
+const ColourAttribute& LevelReader::colour() {
+  if (!colour_) colour_ = checked([&] { return parseColour(view(), sections_, *prefix_, name()); });
+  source_->throwIfChanged();
+  return *colour_;
 }
 
 void LevelReader::load(int count) {
@@ -64,9 +78,10 @@ void LevelReader::load(int count) {
                                       " asked for; the file has " + std::to_string(levelCount()));
   const int loadedBefore = loaded();
   if (count <= loadedBefore) return;
-  // One read for all the new levels: one range request over HTTP.
-  const uint64_t from = prefix_->previousEnd(loadedBefore);
-  auto bytes = source_->read(from, prefix_->sectionEnd(count - 1) - from);
+  // One read for all the new levels and their colour sections: one range request over HTTP.
+  const int first = loadedBefore == 0 ? 0 : lastEntry(loadedBefore) + 1, last = lastEntry(count);
+  const uint64_t from = prefix_->previousEnd(first);
+  auto bytes = source_->read(from, prefix_->sectionEnd(last) - from);
   if (source_->mayChange()) {
     // The walkers trust what was validated: a file rewritten in place must
     // not change it under them, so validate and keep a copy.
@@ -75,14 +90,18 @@ void LevelReader::load(int count) {
     bytes = {reinterpret_cast<const uint8_t*>(copy.data()), bytes.size()};
   }
   checked([&] {
-    std::vector<std::span<const uint8_t>> sections;
-    for (int l = loadedBefore; l < count; ++l) {
-      const uint64_t at = prefix_->previousEnd(l) - from;
-      sections.push_back(
-          prefix_->checkSection(l, bytes.subspan(at, prefix_->sectionEnd(l) - from - at)));
+    std::vector<std::span<const uint8_t>> checkedSections(size_t(last + 1 - first)), levels;
+    for (int i = first; i <= last; ++i) {
+      const uint64_t at = prefix_->previousEnd(i) - from;
+      checkedSections[size_t(i - first)] =
+          prefix_->checkSection(i, bytes.subspan(at, prefix_->sectionEnd(i) - from - at));
     }
-    prefix_->addLevels(sections);
+    for (int l = loadedBefore; l < count; ++l)
+      levels.push_back(checkedSections[size_t(prefix_->levelEntry(l) - first)]);
+    prefix_->addLevels(levels);
     if (count == levelCount()) prefix_->checkWhole();
+    // Kept once the levels are added: a fault above leaves none of them loaded.
+    std::copy(checkedSections.begin(), checkedSections.end(), sections_.begin() + first);
   });
   source_->throwIfChanged();
 }

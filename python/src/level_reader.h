@@ -16,6 +16,7 @@
 
 #include "core/dag.h"
 #include "core/world.h"
+#include "formats/colour_attribute.h"
 #include "formats/file_mapping.h"
 #include "formats/svdag_prefix.h"
 
@@ -71,8 +72,11 @@ class LevelReader {
   int symmetryGroup() const { return prefix_->symmetryGroup(); }
   // Nodes (leaves for the last) per level, root first, as the table says.
   std::vector<uint64_t> nodesPerLevel() const;
-  // The bytes a reader needs for levels 0 .. count-1: header, table, levels.
-  uint64_t prefixBytes(int count) const { return prefix_->sectionEnd(count - 1); }
+  // The bytes a reader needs for levels 0 .. count-1: header, table, levels
+  // (of a colour file with their colour sections, docs/format.md section 16).
+  uint64_t prefixBytes(int count) const { return prefix_->sectionEnd(lastEntry(count)); }
+  // A colour file (version 2 with the colour attribute).
+  bool hasColour() const { return prefix_->colour(); }
 
   // Validates levels 0 .. count-1 (1 <= count <= levelCount()) that are not
   // yet, and every reference between them; the whole file when count is
@@ -86,8 +90,13 @@ class LevelReader {
     return prefix_->compactLevels();
   }
   void throwIfChanged() const { source_->throwIfChanged(); }
+  // A colour file's attribute, validated whole (ColourAttribute::parse needs
+  // every level and colour section); once loaded() is levelCount().
+  const ColourAttribute& colour();
 
  private:
+  // The last table entry of the prefix of levels 0 .. count-1 (1 <= count <= levelCount()).
+  int lastEntry(int count) const;
   // Runs a check of the prefix validator; a fault on a file that changed is its change.
   template <class Check>
   auto checked(Check&& check) const -> decltype(check());
@@ -96,6 +105,8 @@ class LevelReader {
   std::unique_ptr<SvdagPrefix> prefix_;  // the one validator (formats/svdag_prefix.h)
   std::string metadata_;
   std::deque<std::vector<uint64_t>> copies_;  // the levels validated, when the source may change
+  std::vector<std::span<const uint8_t>> sections_;  // by table entry, once checksummed
+  std::shared_ptr<const ColourAttribute> colour_;
 };
 
 }  // namespace svodag::python

@@ -150,6 +150,31 @@ class NativeDag {
     return py::array_t<int32_t>({py::ssize_t(xyz->size() / 3), py::ssize_t(3)}, xyz->data(), owner);
   }
 
+  // The colours of the cells voxels(level) gives, in the same (Morton) order.
+  py::array_t<uint8_t> colours(std::optional<int> levelArg) {
+    const int level = checkLevel(levelArg);
+    if (!reader_->hasColour())
+      throw Error(ErrorKind::Usage, reader_->name() + ": the file has no colour");
+    load(reader_->levelCount());  // the attribute is validated whole (LevelReader::colour)
+    auto* rgb = new std::vector<Srgb8>();
+    py::capsule owner(rgb, [](void* p) { delete static_cast<std::vector<Srgb8>*>(p); });
+    {
+      py::gil_scoped_release release;
+      *rgb = colourAttribute().levelColours(level);
+      reader_->throwIfChanged();
+    }
+    return py::array_t<uint8_t>({py::ssize_t(rgb->size()), py::ssize_t(3)},
+                                reinterpret_cast<const uint8_t*>(rgb->data()), owner);
+  }
+
+  // The colour error bound E (0 lossless); a file without colour has none.
+  std::optional<int> colourError() {
+    if (!reader_->hasColour()) return std::nullopt;
+    load(reader_->levelCount());
+    py::gil_scoped_release release;
+    return colourAttribute().maxError();
+  }
+
   py::array_t<bool> dense(std::array<std::array<int64_t, 3>, 2> boxArg,
                           std::optional<int> levelArg) {
     const int level = checkLevel(levelArg);
@@ -278,6 +303,11 @@ class NativeDag {
     return *tracer_;
   }
 
+  const ColourAttribute& colourAttribute() {
+    std::lock_guard lock(mutex_);
+    return reader_->colour();
+  }
+
   // The levels loaded, for the walks of cells.h.
   LoadedLevels levels() const {
     return {reader_->depth(), &reader_->view(), reader_->compactLevels()};
@@ -285,7 +315,7 @@ class NativeDag {
 
   std::unique_ptr<LevelReader> reader_;
   std::unique_ptr<Tracer> tracer_;
-  std::mutex mutex_;  // loads and the tracer, for threads that share a Dag
+  std::mutex mutex_;  // loads, the tracer and the colour, for threads that share a Dag
 };
 
 }  // namespace
@@ -325,12 +355,16 @@ PYBIND11_MODULE(_svodag, m) {
                              [](const NativeDag& d) { return d.reader().nodesPerLevel(); })
       .def_property_readonly("compact", [](const NativeDag& d) { return d.reader().compact(); })
       .def_property_readonly("symmetry_group", &NativeDag::symmetryGroup)
+      .def_property_readonly("has_colour",
+                             [](const NativeDag& d) { return d.reader().hasColour(); })
+      .def_property_readonly("colour_error", &NativeDag::colourError)
       .def_property_readonly("levels_loaded",
                              [](const NativeDag& d) { return d.reader().loaded(); })
       .def("prefix_bytes",
            [](const NativeDag& d, int count) { return d.reader().prefixBytes(count); })
       .def("load", &NativeDag::load, py::arg("count"))
       .def("voxels", &NativeDag::voxels, py::arg("level"), py::arg("box"))
+      .def("colours", &NativeDag::colours, py::arg("level"))
       .def("dense", &NativeDag::dense, py::arg("box"), py::arg("level"))
       .def("contains", &NativeDag::contains, py::arg("points"), py::arg("level"))
       .def("raycast", &NativeDag::raycast, py::arg("origins"), py::arg("directions"),

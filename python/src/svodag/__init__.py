@@ -144,6 +144,29 @@ class Dag:
         return json.loads(self._native.metadata_json.decode("utf-8"))
 
     @property
+    def has_colour(self) -> bool:
+        """Whether the file holds the colour attribute (docs/format.md, section 16)."""
+        return self._native.has_colour
+
+    @property
+    def colour_error(self) -> Optional[int]:
+        """The colour's error bound E: every channel within E of its colour (0: lossless); None without colour.
+
+        Reads and validates the whole file, as :meth:`colours` does.
+        """
+        return self._native.colour_error
+
+    def colours(self, level: Optional[int] = None) -> np.ndarray:
+        """The sRGB colours of the cells :meth:`voxels` gives for ``level``, (N, 3) uint8, in the same order.
+
+        A coarser cell's colour is the mean of its voxels' colours in linear
+        light (docs/colour.md). Reads and validates the whole file (the
+        colour attribute is checked against every level). A file without
+        colour raises :class:`Error`.
+        """
+        return self._native.colours(self._level(level))
+
+    @property
     def attributes(self) -> dict:
         """Per-voxel attributes the file holds, by name. Files without attribute sections hold none: {}."""
         return {}
