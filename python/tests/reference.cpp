@@ -3,6 +3,7 @@
 //   svodag_python_reference trace FILE RAYS OUT    traceRay for each ray
 //   svodag_python_reference time-trace FILE RAYS T rays on T threads, Mrays/s
 //   svodag_python_reference time-voxels FILE       decodeDag and the (x, y, z) rows, voxels/s
+//   svodag_python_reference colours FILE LEVEL OUT ColourAttribute::levelColours, r g b bytes
 // (a compact file: traced in place, makeFileTracer; decoded by decodeCompactDag)
 // RAYS: float64 rows of world origin x y z and direction x y z. OUT: the
 // distances (float64, inf on a miss), hits (uint8), voxels (3 int32, -1 on
@@ -19,6 +20,7 @@
 #include "core/dag.h"
 #include "core/error.h"
 #include "core/parallel.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact_walk.h"
 #include "formats/svdag.h"
 #include "render/compact_trace.h"
@@ -121,8 +123,14 @@ int main(int argc, char** argv) try {
                 xyz.size() / 3 / seconds);
     return 0;
   }
+  if (command == "colours" && argc == 5 && file.contents().colour) {
+    const std::vector<Srgb8> rgb = file.contents().colour->levelColours(std::stoi(argv[3]));
+    std::ofstream out(argv[4], std::ios::binary);
+    writeArray(out, rgb);
+    return out ? 0 : 5;
+  }
   std::cerr << "usage: svodag_python_reference trace FILE RAYS OUT | time-trace FILE RAYS THREADS "
-               "| time-voxels FILE\n";
+               "| time-voxels FILE | colours FILE LEVEL OUT (a colour file)\n";
   return 2;
 } catch (const std::exception& e) {
   std::cerr << "svodag_python_reference: " << e.what() << "\n";

@@ -1,5 +1,6 @@
 """svodag.open on http:// URLs, against a live svodag-serve: range requests
-that fetch only the levels asked for, of a plain file and of a compact one."""
+that fetch only the levels asked for, of a plain file, a compact one and
+one with colour (its colour sections lie between the levels)."""
 
 import os
 import re
@@ -19,19 +20,22 @@ def server(cli, serve, built, tmp_path_factory):
     shutil.copy(built(meshes()[0], 10), root / "bunny.svdag")
     # The same voxels as a compact (version-2) file, read in place.
     run(cli, "convert", str(root / "bunny.svdag"), "-o", str(root / "bunny-compact.svdag"), "--encoding", "compact")
+    avocado = os.path.join(os.environ["SVODAG_SOURCE_DIR"], "data", "colour", "avocado", "Avocado_lite.obj")
+    run(cli, "build", avocado, "-o", str(root / "avocado.svdag"), "--depth", "9", "--progress", "none")
     with serving(serve, root) as base:
         yield base, root
 
 
-@pytest.mark.parametrize("id", ["bunny", "bunny-compact"])
+@pytest.mark.parametrize("id", ["bunny", "bunny-compact", "avocado"])
 def test_a_coarse_level_fetches_only_its_prefix(server, id):
     base, root = server
-    local = svodag.open(root / "bunny.svdag")
+    local = svodag.open(root / ("avocado.svdag" if id == "avocado" else "bunny.svdag"))
     dag = svodag.open(f"{base}/v1/dags/{id}")
     assert dag.encoding == ("compact" if id == "bunny-compact" else "plain")
-    assert dag.depth == local.depth == 10 and dag.voxel_count == local.voxel_count
+    assert dag.has_colour == (id == "avocado")
+    assert dag.depth == local.depth and dag.voxel_count == local.voxel_count
     assert dag.metadata == local.metadata
-    if id == "bunny":
+    if id != "bunny-compact":
         assert dag.nodes_per_level == local.nodes_per_level
     opened = dag.bytes_fetched  # header, table, metadata
     coarse = dag.voxels(5)
@@ -40,6 +44,9 @@ def test_a_coarse_level_fetches_only_its_prefix(server, id):
     assert dag.bytes_fetched <= opened + dag._native.prefix_bytes(5) + 8
     assert np.array_equal(dag.voxels(), local.voxels())  # then the rest, once
     assert dag.bytes_fetched <= dag.file_bytes + opened
+    if id == "avocado":
+        assert np.array_equal(dag.colours(5), local.colours(5)) and dag.colour_error == 0
+        assert dag.bytes_fetched <= dag.file_bytes + opened
     origins, directions = [[-1.0, -1.0, -1.0]] * 3, [[1.0, 1.1, 0.9], [1.0, 0.8, 1.0], [0.7, 1.0, 1.0]]
     assert np.array_equal(dag.raycast(origins, directions).distance, local.raycast(origins, directions).distance)
 
