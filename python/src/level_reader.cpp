@@ -77,7 +77,12 @@ void LevelReader::load(int count) {
     throw Error(ErrorKind::Usage, name() + ": levels 0 to " + std::to_string(count - 1) +
                                       " asked for; the file has " + std::to_string(levelCount()));
   const int loadedBefore = loaded();
-  if (count <= loadedBefore) return;
+  if (count > loadedBefore) loadLevels(loadedBefore, count);
+  // The whole file is its colour too, as svodag verify checks it (again after a fault).
+  if (count == levelCount() && hasColour()) colour();
+}
+
+void LevelReader::loadLevels(int loadedBefore, int count) {
   // One read for all the new levels and their colour sections: one range request over HTTP.
   const int first = loadedBefore == 0 ? 0 : lastEntry(loadedBefore) + 1, last = lastEntry(count);
   const uint64_t from = prefix_->previousEnd(first);
@@ -99,9 +104,9 @@ void LevelReader::load(int count) {
     for (int l = loadedBefore; l < count; ++l)
       levels.push_back(checkedSections[size_t(prefix_->levelEntry(l) - first)]);
     prefix_->addLevels(levels);
-    if (count == levelCount()) prefix_->checkWhole();
-    // Kept once the levels are added: a fault above leaves none of them loaded.
+    // Kept once the levels are added (a fault in addLevels adds none of them).
     std::copy(checkedSections.begin(), checkedSections.end(), sections_.begin() + first);
+    if (count == levelCount()) prefix_->checkWhole();
   });
   source_->throwIfChanged();
 }

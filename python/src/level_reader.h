@@ -80,7 +80,8 @@ class LevelReader {
 
   // Validates levels 0 .. count-1 (1 <= count <= levelCount()) that are not
   // yet, and every reference between them; the whole file when count is
-  // levelCount(), its voxel count (and a compact file's canonical form) included.
+  // levelCount(), its voxel count (and a compact file's canonical form, or
+  // the colour attribute) included.
   void load(int count);
   int loaded() const { return prefix_->levelsAdded(); }
   // Levels 0 .. loaded()-1: the interior ones, and the leaves once loaded;
@@ -91,10 +92,11 @@ class LevelReader {
   }
   void throwIfChanged() const { source_->throwIfChanged(); }
   // A colour file's attribute, validated whole (ColourAttribute::parse needs
-  // every level and colour section); once loaded() is levelCount().
+  // every level and colour section): by load(levelCount()), which must have run.
   const ColourAttribute& colour();
 
  private:
+  void loadLevels(int loadedBefore, int count);  // load's reads and checks
   // The last table entry of the prefix of levels 0 .. count-1 (1 <= count <= levelCount()).
   int lastEntry(int count) const;
   // Runs a check of the prefix validator; a fault on a file that changed is its change.

@@ -110,3 +110,5 @@ def test_a_damaged_colour_section_is_an_error_naming_the_fault(
     with pytest.raises(svodag.Error, match=fault) as e:
         dag.colours(2)
     assert str(path) in str(e.value) and e.value.exit_code == 4
+    with pytest.raises(svodag.Error, match=fault):  # a full load checks the colour, as svodag verify
+        svodag.open(path).load()
