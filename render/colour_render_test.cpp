@@ -10,6 +10,7 @@
 #include "core/voxel_set.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
+#include "render/compact_trace.h"
 #include "render/render.h"
 
 namespace svodag {
@@ -48,7 +49,7 @@ std::string colouredBunny() {
   }
   WriteOptions write;
   for (const auto& level : levels)
-    write.colourLevels.push_back({.bytes = level, .cells = level.size() / 3});
+    write.colourLevels.push_back({.bytes = level, .file = "", .cells = level.size() / 3});
   const std::string path = scratch("coloured.svdag");
   writeSvdag(path, dag, plain.contents().transform, "{}", write);
   std::filesystem::remove(o.output);
