@@ -4,6 +4,7 @@
 # server runs with the crash point of that expansion armed (it would be
 # killed there), and /meta is the JSON it always was, field by field from
 # the file's own header and table (docs/compact.md, "In place everywhere").
+# A file with colour lists its colour attribute.
 #   tests/compact_serve_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -16,6 +17,9 @@ mkdir "$work/root"
 "$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8 --progress none
 "$svodag" convert "$work/plain.svdag" -o "$work/root/c48.svdag" --encoding compact --symmetry 48
 "$svodag" convert "$work/plain.svdag" -o "$work/root/c8.svdag" --encoding compact --symmetry 8
+# A file with colour (bounded error 4): /meta lists the attribute.
+"$svodag" build "$(dirname "$0")/data/avocado_lite.ply" -o "$work/root/avocado.svdag" --depth 7 \
+  --colour-error 4 --progress none
 
 SVODAG_CRASH_AT=svdag-expand-compact:1 start_server --root "$work/root"
 expect 200 GET /v1/dags
@@ -41,6 +45,7 @@ expected = {
     "header": {"depth": depth, "voxels": voxels, "origin": origin, "voxel_size": voxel_size,
                "encoding": "compact"},
     "levels": levels,
+    "attributes": [],  # no colour in this file
     "metadata": json.loads(data[offset:offset + length]),
 }
 got = json.load(open(body))
@@ -51,5 +56,14 @@ kill -0 "$pid" 2>/dev/null || fail "the server is gone"
 # The voxels the file's header counts are those of the plain file.
 plain_voxels=$("$svodag" info "$work/plain.svdag" | sed -n 's/^voxels *//p')
 grep -Eq "\"voxels\":$plain_voxels[,}]" "$work/body" || fail "the voxel count differs from the plain file's"
+expect 200 GET /v1/dags/avocado/meta
+python3 - "$work/body" <<'PY' || fail "the colour attribute is not in /meta: $(cat "$work/body")"
+import json, sys
+attributes = json.load(open(sys.argv[1]))["attributes"]
+assert len(attributes) == 1, attributes
+a = attributes[0]
+assert (a["name"], a["type"], a["encoding"], a["max_error"]) == ("colour", "rgb8", "bounded-error", 4), a
+assert a["bytes"] > 0, a
+PY
 stop_server
 echo "$name: ok"

@@ -15,7 +15,7 @@ declare -A allowed=(
 # Tests that build a mesh through the whole pipeline on purpose, to check a
 # reader, an import or a compact encoding end to end.
 declare -A throughThePipeline=([formats/mesh/polygon_test.cpp]=1 [formats/vdb_test.cpp]=1
-  [formats/compact_test.cpp]=1 [render/compact_trace_test.cpp]=1)  # real meshes, voxelized by buildInMemory
+  [formats/compact_test.cpp]=1 [render/compact_trace_test.cpp]=1 [render/colour_render_test.cpp]=1)  # real meshes, voxelized by buildInMemory
 status=0
 for folder in "${!allowed[@]}"; do
   while IFS= read -r line; do
