@@ -63,4 +63,15 @@ PY
 grep -q "bad.svdag: " "$work/err" || fail "the error does not name the file"
 [ "$(exit_of "$svodag" convert "$work/bad.svdag" -o "$work/y.svdag" --encoding plain)" -eq 4 ] || fail "convert of a damaged file"
 [ ! -e "$work/y.svdag" ] || fail "a damaged input left an output"
+# A mesh with colour: compact levels do not carry it yet, so the build is
+# refused once the scan has found the colour, before any tile, and
+# --no-colour builds.
+coloured=$(dirname "$0")/data/avocado_lite.ply
+[ "$(exit_of "$svodag" build "$coloured" -o "$work/c.svdag" --depth 6 --encoding compact --work "$work/c.work")" -eq 2 ] ||
+  fail "a coloured compact build was not refused with exit 2: $(cat "$work/err")"
+grep -q "has colour, which compact levels do not carry yet" "$work/err" || fail "its message: $(cat "$work/err")"
+[ ! -e "$work/c.svdag" ] || fail "the refused build wrote an output"
+[ -z "$(ls -A "$work/c.work/tiles")" ] || fail "the refused build built tiles"
+"$svodag" build "$coloured" -o "$work/c.svdag" --depth 6 --encoding compact --no-colour --progress none 2>/dev/null ||
+  fail "--no-colour did not build the compact file"
 echo "compact_cli_test: ok"
