@@ -4,7 +4,7 @@
 # server runs with the crash point of that expansion armed (it would be
 # killed there), and /meta is the JSON it always was, field by field from
 # the file's own header and table (docs/compact.md, "In place everywhere").
-# A file with colour lists its colour attribute.
+# A file with colour lists its colour attribute, and its preview is in colour.
 #   tests/compact_serve_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -64,6 +64,19 @@ assert len(attributes) == 1, attributes
 a = attributes[0]
 assert (a["name"], a["type"], a["encoding"], a["max_error"]) == ("colour", "rgb8", "bounded-error", 4), a
 assert a["bytes"] > 0, a
+PY
+# Its preview is in colour: green is the largest channel of most of the
+# avocado's pixels, and of none shaded in the default (warm grey) albedo.
+expect 200 GET "/v1/dags/avocado/preview.png?width=64&height=64"
+/usr/bin/python3 - "$work/body" <<'PY' || fail "the preview of a coloured DAG is not in colour"
+import sys
+from PIL import Image
+image = Image.open(sys.argv[1]).convert("RGB")
+pixels = list(image.getdata())
+background = pixels[0]
+hit = [p for p in pixels if p != background]
+green = [p for p in hit if p[1] > p[0] and p[1] > p[2]]
+assert len(hit) > 200 and len(green) > 0.5 * len(hit), (len(hit), len(green))
 PY
 stop_server
 echo "$name: ok"
