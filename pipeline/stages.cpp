@@ -475,6 +475,21 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   return tileFiles;
 }
 
+namespace {
+
+// What a level-by-level stage does after each level: a progress step, the
+// crash point tests stop or kill it at, and a check for a stop.
+std::function<void(int)> afterEachLevel(const BuildContext& c, const char* point,
+                                        const std::string& doing) {
+  return [&c, point, doing](int g) {
+    c.progress.advance();
+    crashPoint(point);
+    c.interrupter.check("after " + doing + " level " + std::to_string(g));
+  };
+}
+
+}  // namespace
+
 // Stage 4: merge the tiles level by level, then the levels above them.
 MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tileFiles,
                      BuildReport& report) {
@@ -491,11 +506,7 @@ MergedDag mergeStage(const BuildContext& c, const std::vector<TileDagFile>& tile
   MergeOptions merge;
   merge.levelPath = [&](int g) { return c.work.level(g); };
   merge.scratchPath = [&](const std::string& name) { return c.work.scratch(name); };
-  merge.onLevel = [&](int g) {
-    c.progress.advance();
-    crashPoint("merge-level");
-    c.interrupter.check("after merging level " + std::to_string(g));
-  };
+  merge.onLevel = afterEachLevel(c, "merge-level", "merging");
   merge.threads = c.threads;
   merge.bufferBytes = c.memory.mergeBuffers;
   merge.interrupter = &c.interrupter;
@@ -547,11 +558,7 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
   CompactStageOptions options;
   options.group = SymmetryGroup(c.options.symmetry);
   options.levelPath = [&](int g) { return c.work.scratch("compact-" + std::to_string(g)); };
-  options.onLevel = [&](int g) {
-    c.progress.advance();
-    crashPoint("compact-level");
-    c.interrupter.check("after reducing level " + std::to_string(g));
-  };
+  options.onLevel = afterEachLevel(c, "compact-level", "reducing");
   options.threads = c.threads;
   options.memoryLimit = c.memory.compactLevels;
   options.interrupter = &c.interrupter;

@@ -399,6 +399,17 @@ PolygonOf<Out> clipToSlab(const PolygonOf<In>& in, int axis, double lo, double h
   return out;
 }
 
+// `in` within the slab [c, c + 1) of `axis`: `in` itself when its extent
+// [lo, hi] along the axis lies inside (its own clip: every vertex kept, none
+// added), else its clip, made in `scratch`.
+template <int N>
+const PolygonOf<N>& slabPiece(const PolygonOf<N>& in, int axis, int64_t c, double lo, double hi,
+                              PolygonOf<N>& scratch) {
+  if (lo >= double(c) && hi <= double(c + 1)) return in;
+  clipToSlabInto(in, axis, double(c), double(c + 1), scratch);
+  return scratch;
+}
+
 // The cells along `axis` that a polygon computed by clipToSlab may touch,
 // its computed coordinates widened by `margin`.
 void cellsOfPolygon(const Polygon& poly, int axis, double margin, int64_t& first, int64_t& last) {
@@ -543,18 +554,14 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   Polygon row, column;
   PolygonOf<192> piece;
   for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
-    const bool rowWhole = xLo >= double(x) && xHi <= double(x + 1);
-    if (!rowWhole) clipToSlabInto(whole, 0, double(x), double(x + 1), row);
-    const Polygon& rowPiece = rowWhole ? whole : row;
+    const Polygon& rowPiece = slabPiece(whole, 0, x, xLo, xHi, row);
     if (rowPiece.size == 0) continue;
     int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
     cellsOfPolygon(rowPiece, 1, 0.0, yFirst, yLast);
     double yLo, yHi;
     extent(rowPiece, 1, yLo, yHi);
     for (int64_t y = yFirst; y <= yLast; ++y) {
-      const bool columnWhole = yLo >= double(y) && yHi <= double(y + 1);
-      if (!columnWhole) clipToSlabInto(rowPiece, 1, double(y), double(y + 1), column);
-      const Polygon& columnPiece = columnWhole ? rowPiece : column;
+      const Polygon& columnPiece = slabPiece(rowPiece, 1, y, yLo, yHi, column);
       if (columnPiece.size == 0) continue;
       int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
       cellsOfPolygon(columnPiece, 2, 0.0, zFirst, zLast);
