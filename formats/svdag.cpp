@@ -207,8 +207,16 @@ std::shared_ptr<const ColourAttribute> parseColour(
     if (b != 0) fail(name, where, "reserved bytes of attribute 0 are not zero");
   std::vector<std::span<const uint8_t>> counts(countEntry.size()), data;
   std::vector<uint64_t> items;
-  for (size_t l = 1; l < countEntry.size(); ++l)
-    if (countEntry[l]) counts[l] = sections[countEntry[l]];
+  for (size_t l = 1; l < countEntry.size(); ++l) {
+    if (!countEntry[l]) continue;
+    // One record per node of its level (whose item count is checked against its nodes).
+    const uint64_t items = prefix.entry(int(countEntry[l])).itemCount,
+                   nodes = prefix.entry(prefix.levelEntry(int(l))).itemCount;
+    if (items != nodes)
+      fail(name, "colour counts of level " + std::to_string(l),
+           "holds " + std::to_string(items) + " nodes, the level has " + std::to_string(nodes));
+    counts[l] = sections[countEntry[l]];
+  }
   for (uint32_t i : dataEntry)
     data.push_back(sections[i]), items.push_back(prefix.entry(int(i)).itemCount);
   return std::make_shared<const ColourAttribute>(
