@@ -39,8 +39,12 @@ class BitWriter {
   int used_ = 0;  // bits of the last byte in use
 };
 
-// `width` (<= 64) bits from bit `bit` of `bytes`; the caller has checked that they lie inside.
+// `width` (<= 64) bits from bit `bit` of `bytes`. Bits past the end read as
+// zero: the lookups read the mapping in place, which a file rewritten after
+// validation changes under them (the owner's throwIfChanged voids the result).
 uint64_t readBits(std::span<const uint8_t> bytes, uint64_t bit, int width) {
+  const uint64_t bits = uint64_t(bytes.size()) * 8;
+  if (uint64_t(width) > bits || bit > bits - uint64_t(width)) return 0;
   if (width <= 56 && (bit >> 3) + 8 <= bytes.size()) {
     uint64_t word;
     std::memcpy(&word, bytes.data() + (bit >> 3), 8);
@@ -478,6 +482,10 @@ uint64_t ColourAttribute::nodeIndex(int level, uint32_t word) const {
 uint64_t ColourAttribute::countBelow(int childLevel, uint32_t ref, int k) const {
   if (k == childLevel) return 1;
   const int brickLevel = dag_.depth - 2;
+  // A reference rewritten in place past its level (as the tracer's walk, docs/robustness.md).
+  if (ref >= (childLevel == brickLevel ? dag_.leaves.size()
+                                       : dag_.interior[size_t(childLevel)].size()))
+    return 0;
   if (childLevel == brickLevel) {
     const uint64_t mask = dag_.leaves[ref];
     return k == dag_.depth ? uint64_t(std::popcount(mask)) : occupiedOctants(mask);
@@ -504,14 +512,17 @@ std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const 
   uint32_t ref = 0;
   for (int l = 0; l < std::min(level, brickLevel); ++l) {
     const auto words = dag_.interior[size_t(l)];
+    if (ref >= words.size()) return std::nullopt;  // rewritten in place past its level
     const uint32_t mask = childMaskOf(words[ref]);
     const int octant = octantAt(l);
     if (!(mask >> octant & 1)) return std::nullopt;
     const int slot = std::popcount(mask & ((1u << octant) - 1));
+    if (ref + 1 + size_t(slot) >= words.size()) return std::nullopt;
     for (int c = 0; c < slot; ++c) index += countBelow(l + 1, words[ref + 1 + size_t(c)], level);
     ref = words[ref + 1 + size_t(slot)];
   }
   if (level <= brickLevel) return index;
+  if (ref >= dag_.leaves.size()) return std::nullopt;
   const uint64_t mask = dag_.leaves[ref];
   const int octant = octantAt(brickLevel);
   if ((mask >> (8 * octant) & 0xff) == 0) return std::nullopt;
