@@ -6,7 +6,7 @@
 # --preview-memory. Each child is held at its crash point preview-traced
 # (after validation, before the trace) with SVODAG_CRASH_AT, which it
 # inherits from the server. The same rewrite under `svodag render` (held
-# after validation) is an I/O error naming the file, not a crash.
+# after validation) is an I/O error naming the file, not a crash, with colour too.
 #   tests/serve_preview_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -118,4 +118,17 @@ wait "$cli" || rc=$?
 [ "$rc" = 5 ] || fail "svodag render of a DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
 grep -q "cli.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
 [ ! -e "$work/cli.png" ] || fail "a picture was written from a changed DAG"
+
+# --- the same with colour: the colour lookups walk the rewritten DAG too -------
+"$svodag" build "$(dirname "$0")/data/avocado_lite.ply" -o "$work/colour.svdag" --depth 6 >/dev/null
+SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/colour.svdag" -o "$work/colour.png" --width 64 --height 64 2>"$work/render.err" &
+cli=$!
+wait_stopped "$cli"
+hostile "$work/colour.svdag"
+kill -CONT "$cli"
+rc=0
+wait "$cli" || rc=$?
+[ "$rc" = 5 ] || fail "svodag render of a coloured DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
+grep -q "colour.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
+[ ! -e "$work/colour.png" ] || fail "a picture was written from a changed coloured DAG"
 echo "$name: ok"
