@@ -483,8 +483,8 @@ uint64_t ColourAttribute::countBelow(int childLevel, uint32_t ref, int k) const 
   if (k == childLevel) return 1;
   const int brickLevel = dag_.depth - 2;
   // A reference rewritten in place past its level (as the tracer's walk, docs/robustness.md).
-  if (ref >= (childLevel == brickLevel ? dag_.leaves.size()
-                                       : dag_.interior[size_t(childLevel)].size()))
+  if (ref >=
+      (childLevel == brickLevel ? dag_.leaves.size() : dag_.interior[size_t(childLevel)].size()))
     return 0;
   if (childLevel == brickLevel) {
     const uint64_t mask = dag_.leaves[ref];

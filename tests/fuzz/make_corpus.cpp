@@ -540,20 +540,16 @@ int main(int argc, char** argv) {
     add("bad-colour-counts-item-count-huge.svdag",
         editEntry(c, 8, [](SectionEntry& e) { e.itemCount = uint64_t{1} << 40; }),
         "colour counts of level 2: holds");
-    add("bad-colour-directory-type.svdag",
-        editItem<uint32_t>(c, 0, 10, [](uint32_t& v) { v = 2; }),
+    add("bad-colour-directory-type.svdag", editItem<uint32_t>(c, 0, 10, [](uint32_t& v) { v = 2; }),
         "attribute directory: colour has type 2");
-    add("bad-colour-directory-count.svdag",
-        editItem<uint32_t>(c, 0, 0, [](uint32_t& v) { v = 2; }),
+    add("bad-colour-directory-count.svdag", editItem<uint32_t>(c, 0, 0, [](uint32_t& v) { v = 2; }),
         "attribute directory: names 2 attributes");
     add("bad-colour-counts-first-level.svdag",
         editItem<uint32_t>(c, 8, 0, [](uint32_t& v) { v = 9; }),
         "colour counts of level 2: header names levels 9");
-    add("bad-colour-counts-width-65.svdag",
-        editItem<uint8_t>(c, 8, 8, [](uint8_t& b) { b = 65; }),
+    add("bad-colour-counts-width-65.svdag", editItem<uint8_t>(c, 8, 8, [](uint8_t& b) { b = 65; }),
         "colour counts of level 2: width of level 4 is 65 bits");
-    add("bad-colour-data-header-byte.svdag",
-        editItem<uint8_t>(c, 3, 5, [](uint8_t& b) { b = 1; }),
+    add("bad-colour-data-header-byte.svdag", editItem<uint8_t>(c, 3, 5, [](uint8_t& b) { b = 1; }),
         "colour level 1: header byte 5 is not zero");
     add("bad-colour-group-offset-huge.svdag",
         editItem<uint64_t>(c, 12, 1, [](uint64_t& v) { v = ~uint64_t{0}; }),
