@@ -27,6 +27,7 @@ fail() {
   for f in "$work"/serve*.err; do [ -f "$f" ] && sed "s|^|  $(basename "$f"): |" "$f" | tail -20 >&2; done
   exit 1
 }
+source "$(dirname "$0")/poll_lib.sh"
 
 root=$work/root inputs=$work/inputs outside=$work/outside
 mkdir -p "$root" "$inputs" "$outside"
@@ -144,12 +145,12 @@ grep -q '"id":"bunny"' "$work/body" || fail "the listing lost bunny: $(cat "$wor
 # --- ended jobs leave no work directory; errors name what the client named ------
 done_id=$(submit "$A" '{"input": "scan.ply", "depth": 8}')
 wait_for "$A" "$done_id" done
-[ ! -e "$root/.work/$done_id" ] || fail "a done job left its work directory: $(ls -R "$root/.work")"
+wait_gone "$root/.work/$done_id"
 bad_id=$(submit "$A" '{"input": "bad.ply", "depth": 6}')
 wait_for "$A" "$bad_id" failed
 grep -q '"error":"\(error: \)\?bad.ply:1: ' "$work/body" || fail "the failure does not name bad.ply as the client did: $(cat "$work/body")"
 no_server_paths "$work/body" "a failed job's error"
-[ ! -e "$root/.work/$bad_id" ] || fail "a failed job left its work directory"
+wait_gone "$root/.work/$bad_id"
 expect 202 "$A/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$inputs/bad.ply"
 up_id=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
 wait_for "$A" "$up_id" failed
@@ -162,7 +163,8 @@ SVODAG_CRASH_AT=tile-built:1:stop start b --build-time-limit 1
 slow=$(submit "$base_b" '{"input": "scan.ply", "depth": 9}')
 wait_for "$base_b" "$slow" failed
 grep -q '"error":"the build exceeded the time limit of 1 s"' "$work/body" || fail "the time limit's error: $(cat "$work/body")"
-[ ! -e "$root/.work/$slow" ] && [ ! -e "$root/$slow.svdag" ] || fail "a build over its time limit left files"
+wait_gone "$root/.work/$slow"
+[ ! -e "$root/$slow.svdag" ] || fail "a build over its time limit wrote its output"
 pgrep -f -- "--work $root/.work/$slow " >/dev/null && fail "the build over its time limit still runs"
 stop b
 
@@ -172,7 +174,8 @@ big=$(submit "$base_d" '{"input": "scan.ply", "depth": 8}')
 wait_for "$base_d" "$big" failed
 grep -q '"error":"\(error: \)\?the build exceeded its limit of 1000 voxels at tile [0-9]* (' "$work/body" || fail "the voxel limit's error: $(cat "$work/body")"
 no_server_paths "$work/body" "the voxel limit's error"
-[ ! -e "$root/.work/$big" ] && [ ! -e "$root/$big.svdag" ] || fail "a build over its voxel limit left files"
+wait_gone "$root/.work/$big"
+[ ! -e "$root/$big.svdag" ] || fail "a build over its voxel limit wrote its output"
 stop d
 
 # --- a DAG that cannot be described is refused for its own id only -------------

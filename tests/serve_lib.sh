@@ -72,6 +72,7 @@ server_child() {
   done
   fail "the server started no child"
 }
+source "$(dirname "${BASH_SOURCE[0]}")/poll_lib.sh"
 header() { grep -i "^$1:" "$work/headers" | head -1 | cut -d' ' -f2- | tr -d '\r'; }
 expect() { # expect STATUS METHOD PATH [curl args...]
   local want=$1

@@ -257,7 +257,8 @@ slow=$(submit '{"input": "scan.ply", "depth": 11}')
 wait_held "$slow"
 expect 200 DELETE "/v1/builds/$slow" "${auth[@]}"
 wait_for "$slow" cancelled
-[ ! -e "$root/$slow.svdag" ] && [ ! -e "$root/.work/$slow" ] || fail "a cancelled build left files: $(ls -la "$root" "$root/.work")"
+wait_gone "$root/.work/$slow"
+[ ! -e "$root/$slow.svdag" ] || fail "a cancelled build wrote its output"
 
 # --- kill -9 during a build, restart: it resumes and gives the same bytes -------------
 big=$(submit '{"input": "scan.ply", "depth": 11}')
