@@ -17,6 +17,7 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <span>
 
 #include <draco/compression/decode.h>
@@ -382,6 +383,7 @@ class GltfTriangleStream final : public TriangleStream {
                : loader.LoadASCIIFromString(&model_, &err, &warn, bytes.data(),
                                             unsigned(bytes.size()), folder);
     if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
+    checkRequiredExtensions();
     if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
     loadWarning_ = trim(warn);
     std::replace(loadWarning_.begin(), loadWarning_.end(), '\n', ';');  // one line in a message
@@ -403,6 +405,24 @@ class GltfTriangleStream final : public TriangleStream {
       if (size_t(scene) >= model_.scenes.size())
         throwInputError(path() + ": scene " + std::to_string(scene) + " does not exist");
       for (int n : model_.scenes[size_t(scene)].nodes) visit(n, identity(), 0);
+    }
+  }
+
+  // An extension a file requires changes what its bytes mean (compressed buffers, instances,
+  // textures in other containers): one this reader does not apply would give a silently wrong
+  // mesh, so it is refused. Material extensions leave the geometry and the base colour alone.
+  void checkRequiredExtensions() const {
+    static const std::set<std::string> applied = {"KHR_draco_mesh_compression",
+                                                  "KHR_mesh_quantization", "KHR_texture_transform"};
+    for (const std::string& name : model_.extensionsRequired) {
+      if (applied.count(name) || name.rfind("KHR_materials_", 0) == 0) continue;
+      // Without colour no image is decoded: a texture container does not matter.
+      const bool texture = name.rfind("KHR_texture_", 0) == 0 || name.rfind("EXT_texture_", 0) == 0;
+      if (!colour_ && texture) continue;
+      throwInputError(path() + ": extensionsRequired: " + name +
+                      " is not supported (this reader applies KHR_draco_mesh_compression, "
+                      "KHR_mesh_quantization, KHR_texture_transform and the KHR_materials_ "
+                      "extensions)");
     }
   }
 

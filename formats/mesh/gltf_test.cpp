@@ -90,6 +90,28 @@ TEST(GltfReader, WithoutColourTheStreamHasNoneAndAColourCountMustMatch) {
   EXPECT_EQ(streamError(junk).rfind(junk + ": ", 0), 0u) << streamError(junk);
 }
 
+TEST(GltfReader, ARequiredExtensionItDoesNotApplyIsRefused) {
+  const auto requiring = [](const std::string& name, const std::string& extensions) {
+    return writeFile(name, triangleGltf(0, "", R"(,"extensionsRequired":[)" + extensions + "]"));
+  };
+  // Meshopt-compressed buffers would read as garbage geometry.
+  const std::string meshopt = requiring("meshopt.gltf", R"("EXT_meshopt_compression")");
+  EXPECT_EQ(streamError(meshopt),
+            meshopt +
+                ": extensionsRequired: EXT_meshopt_compression is not supported (this reader "
+                "applies KHR_draco_mesh_compression, KHR_mesh_quantization, KHR_texture_transform "
+                "and the KHR_materials_ extensions)");
+  // A texture container matters only where colour is read.
+  const std::string basisu = requiring("basisu.gltf", R"("KHR_texture_basisu")");
+  EXPECT_NE(streamError(basisu, withColour()).find("KHR_texture_basisu is not supported"),
+            std::string::npos);
+  EXPECT_TRUE(
+      coloursOf(requiring("ok.gltf", R"("KHR_mesh_quantization","KHR_materials_unlit")")).empty());
+  auto plain = openTriangleStream(basisu);
+  std::vector<Triangle> part;
+  EXPECT_EQ(plain->next(part, 8), 1u);
+}
+
 TEST(GltfReader, TheTexturedSamplesMatchTheirObjForms) {
   const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   // The avocado's glTF turns it 180 degrees about y in a node; its OBJ has that baked in.
