@@ -55,18 +55,9 @@ std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source,
     case MeshFormat::Off:
       return openOffStream(source, options);
     case MeshFormat::Draco:
-#ifdef SVODAG_NO_DRACO
-      // Only the fuzz build (tests/fuzz/CMakeLists.txt), which leaves libdraco out.
-      throw Error(ErrorKind::Usage, source.path + ": this build reads no Draco files");
-#else
       return openDracoStream(source, options);
-#endif
     case MeshFormat::Gltf:
-#ifdef SVODAG_NO_DRACO
-      throw Error(ErrorKind::Usage, source.path + ": this build reads no glTF files");
-#else
       return openGltfStream(source, options);
-#endif
   }
   throw Error(ErrorKind::Internal, source.path + ": no reader for this mesh format");
 }

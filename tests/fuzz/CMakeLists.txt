@@ -4,8 +4,8 @@
 #                          fragment EXPECTED.tsv gives for it, every valid-* accepted
 #   fuzz_svdag_reader      libFuzzer + ASan + UBSan on parseSvdag for
 #                          $SVODAG_FUZZ_SECONDS (default 60) from that corpus
-#   fuzz_mesh_readers      the same on the PLY, OBJ, STL and OFF readers, from
-#                          tests/corpus/mesh (Draco is left out of this build)
+#   fuzz_mesh_readers      the same on the PLY, OBJ, STL, OFF, Draco and glTF
+#                          readers, from tests/corpus/mesh
 # Remake the .svdag corpus with: ninja -C build remake_svdag_corpus
 # Remake the mesh corpus with:   tests/fuzz/make_mesh_corpus.py tests/corpus/mesh
 
@@ -81,16 +81,17 @@ add_test(NAME fuzz_svdag_reader
 # catches a fuzzer that does not stop.
 set_tests_properties(fuzz_svdag_reader PROPERTIES TIMEOUT 3600 LABELS fuzz)
 
-# The mesh readers, read from memory (openMeshStream) as each of the four
-# formats. Their sources are compiled without libdraco: -DSVODAG_NO_DRACO
-# drops .drc from triangle_stream.cpp, and draco.cpp and mesh.cpp (readMesh)
-# are not part of it.
+# The mesh readers, read from memory (openMeshStream) as each of the
+# formats. libdraco is linked as Debian builds it (not instrumented); the
+# readers' own code, tinygltf's included, is.
 set(SVODAG_MESH_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/mesh)
 set(mesh_fuzz_sources
   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mesh_readers.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
   ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
   ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/draco.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/gltf.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/mtl.cpp
@@ -125,8 +126,8 @@ add_custom_command(
   OUTPUT ${mesh_fuzz_binary}
   COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
           -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
-          -I${PROJECT_SOURCE_DIR} -DSVODAG_NO_DRACO
-          ${mesh_fuzz_sources} ${XXHASH_LIBRARY} -o ${mesh_fuzz_binary}
+          -I${PROJECT_SOURCE_DIR} -I/usr/include/stb
+          ${mesh_fuzz_sources} ${XXHASH_LIBRARY} -ldraco ${STB_LIBRARY} -o ${mesh_fuzz_binary}
   DEPENDS ${mesh_fuzz_sources} ${mesh_fuzz_headers}
   COMMENT "Building the mesh reader fuzzer with ${SVODAG_CLANGXX}"
   VERBATIM)

@@ -1,6 +1,6 @@
-// libFuzzer target for the mesh readers (formats/mesh/): PLY, OBJ, STL, OFF.
+// libFuzzer target for the mesh readers (formats/mesh/): PLY, OBJ, STL, OFF, Draco, glTF.
 //
-// Each input is read as each of the four formats, from memory through the
+// Each input is read as each of the formats (glTF as .gltf and .glb), from memory through the
 // same entry point openTriangleStream() uses (openMeshStream with a
 // MeshSource that carries the bytes; the libFuzzer buffer is exact-size, so
 // ASan sees a read one byte past the end), once strictly and once under
@@ -14,8 +14,8 @@
 // Anything else - a crash, an ASan or UBSan report, a leak, another exception
 // type (std::bad_alloc from a count nobody checked), a hang - is a bug.
 //
-// Built by tests/fuzz/CMakeLists.txt with clang++ -fsanitize=fuzzer,address,undefined,
-// without Draco (-DSVODAG_NO_DRACO); run by tests/fuzz/run_fuzz.sh.
+// Built by tests/fuzz/CMakeLists.txt with clang++ -fsanitize=fuzzer,address,undefined
+// (libdraco and libstb as Debian builds them); run by tests/fuzz/run_fuzz.sh.
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -93,8 +93,8 @@ Outcome drain(const std::string& name, std::string_view bytes, bool skipBad, siz
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);
-  for (const char* name :
-       {"fuzz-input.ply", "fuzz-input.obj", "fuzz-input.stl", "fuzz-input.off"}) {
+  for (const char* name : {"fuzz-input.ply", "fuzz-input.obj", "fuzz-input.stl", "fuzz-input.off",
+                           "fuzz-input.drc", "fuzz-input.gltf", "fuzz-input.glb"}) {
     const Outcome strict = drain(name, bytes, /*skipBad=*/false, 64);
     const Outcome lenient = drain(name, bytes, /*skipBad=*/true, 5);
     // Colour may add errors (a NaN colour), never change the triangles of a file that reads.

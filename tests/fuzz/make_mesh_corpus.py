@@ -9,9 +9,13 @@ form and every error path. The files are deterministic and only a few bytes
 to a few KB each. Inputs the fuzzer once crashed on (crash-*) are added by
 hand and left alone here. Not run by the build or the tests.
 """
+import base64
+import json
 import os
 import struct
+import subprocess
 import sys
+import tempfile
 
 # The reference mesh of the unit tests: a quad and four triangles.
 VERTICES = [(0, 0, 0), (1, 0, 0), (1, 1.75, 0), (-2.5, 1, 0.25), (0.5, 0.5, 3)]
@@ -112,6 +116,61 @@ def off(header="OFF\n", vertices=VERTICES, polygons=POLYGONS, extra=""):
     return out.encode()
 
 
+def gltf_json(buffer_uri, material=True, extra=None):
+    """The reference triangles as glTF 2.0: float positions, u16 indices,
+    float COLOR_0, a node transform, a base colour factor."""
+    doc = {
+        "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "translation": [1, 0, 0], "scale": [2, 2, 2]}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "COLOR_0": 2}, "indices": 1}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": len(VERTICES), "type": "VEC3",
+             "min": [min(v[a] for v in VERTICES) for a in range(3)],
+             "max": [max(v[a] for v in VERTICES) for a in range(3)]},
+            {"bufferView": 1, "componentType": 5123, "count": 3 * len(TRIANGLES), "type": "SCALAR"},
+            {"bufferView": 2, "componentType": 5126, "count": len(VERTICES), "type": "VEC3"}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 12 * len(VERTICES)},
+            {"buffer": 0, "byteOffset": 12 * len(VERTICES), "byteLength": 6 * len(TRIANGLES)},
+            {"buffer": 0, "byteOffset": 12 * len(VERTICES) + 8 * len(TRIANGLES),
+             "byteLength": 12 * len(VERTICES)}],
+        "buffers": [{"byteLength": len(gltf_buffer())}],
+    }
+    if buffer_uri:
+        doc["buffers"][0]["uri"] = buffer_uri
+    if material:
+        doc["materials"] = [{"pbrMetallicRoughness": {"baseColorFactor": [0.5, 1, 1, 1]}}]
+        doc["meshes"][0]["primitives"][0]["material"] = 0
+    doc.update(extra or {})
+    return json.dumps(doc, separators=(",", ":")).encode()
+
+
+def gltf_buffer():
+    data = b"".join(struct.pack("<3f", *v) for v in VERTICES)
+    indices = b"".join(struct.pack("<3H", *t) for t in TRIANGLES)
+    data += indices + b"\0" * (8 * len(TRIANGLES) - len(indices))  # 4-aligned
+    return data + b"".join(struct.pack("<3f", i / 5, 0.5, 1 - i / 5) for i in range(len(VERTICES)))
+
+
+def glb(json_bytes, binary):
+    json_bytes += b" " * (-len(json_bytes) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    chunks = struct.pack("<I4s", len(json_bytes), b"JSON") + json_bytes
+    chunks += struct.pack("<I4s", len(binary), b"BIN\0") + binary
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks
+
+
+def draco(ply):
+    """The PLY through Debian's draco_encoder (deploy/install-deps.sh installs it)."""
+    with tempfile.TemporaryDirectory() as d:
+        with open(os.path.join(d, "in.ply"), "wb") as f:
+            f.write(ply)
+        subprocess.run(["draco_encoder", "-i", os.path.join(d, "in.ply"), "-o", os.path.join(d, "out.drc")],
+                       check=True, stdout=subprocess.DEVNULL)
+        with open(os.path.join(d, "out.drc"), "rb") as f:
+            return f.read()
+
+
 def files():
     yield "valid-ascii.ply", ascii_ply()
     yield "valid-binary-le.ply", binary_ply("little")
@@ -125,6 +184,11 @@ def files():
     yield "valid-binary.stl", binary_stl()
     yield "valid-binary-solid-header.stl", binary_stl(header=b"solid but binary")
     yield "valid.off", off()
+    data_uri = "data:application/octet-stream;base64," + base64.b64encode(gltf_buffer()).decode()
+    yield "valid.gltf", gltf_json(data_uri)
+    yield "valid.glb", glb(gltf_json(None), gltf_buffer())
+    yield "valid.drc", draco(ascii_ply())
+    yield "valid-required-quantization.gltf", gltf_json(data_uri, extra={"extensionsRequired": ["KHR_mesh_quantization"]})
     yield "valid-coff-counts-on-header.off", ("COFF 5 5 0\n" + "".join(
         "%g %g %g 255 0 0 255\n" % v for v in VERTICES) + "".join(
         "%d %s\n" % (len(p), " ".join(map(str, p))) for p in POLYGONS)).encode()
@@ -179,6 +243,10 @@ def files():
     yield "bad-off-nan.off", off().replace(b"\n-2.5 1 0.25\n", b"\n-2.5 NaN 0.25\n")
     yield "bad-off-binary.off", b"OFF BINARY\n" + struct.pack(">iii", 3, 1, 0)
     yield "bad-off-trailing-face.off", off().replace(b"\n5 5 0\n", b"\n5 4 0\n")
+    # glTF
+    yield "bad-gltf-accessor-past-view.gltf", gltf_json(data_uri).replace(b'"count":5,"type":"VEC3","min"', b'"count":9,"type":"VEC3","min"')
+    yield "bad-gltf-required-meshopt.gltf", gltf_json(data_uri, extra={"extensionsRequired": ["EXT_meshopt_compression"]})
+    yield "bad-gltf-index-out-of-range.glb", glb(gltf_json(None), gltf_buffer().replace(struct.pack("<3H", *TRIANGLES[0]), struct.pack("<3H", 0, 1, 99), 1))
 
 
 def main():
