@@ -16,6 +16,7 @@
 #include "formats/file_io.h"
 #include "formats/colour_attribute.h"
 #include "formats/svdag.h"
+#include "formats/svdag_layout.h"
 #include "service/paths.h"
 
 namespace svodag::service {
@@ -25,6 +26,29 @@ namespace {
 constexpr const char* kExtension = ".svdag";
 
 int64_t nanoseconds(const struct timespec& t) { return int64_t(t.tv_sec) * 1000000000 + t.tv_nsec; }
+
+// Where the colour sections lie (docs/format.md, section 16), from the
+// validated file's table: what the viewer fetches with the levels.
+nlohmann::json colourSections(std::span<const uint8_t> bytes) {
+  svdag::FileHeader header;
+  std::memcpy(&header, bytes.data(), sizeof header);
+  nlohmann::json sections = nlohmann::json::array();
+  for (uint32_t i = 0; i < header.sectionCount; ++i) {
+    svdag::SectionEntry entry;
+    std::memcpy(&entry, bytes.data() + svdag::kTableOffset + i * sizeof entry, sizeof entry);
+    const char* kind = entry.kind == colourfile::kDirectory ? "colour-directory"
+                       : entry.kind == colourfile::kCounts  ? "colour-counts"
+                       : entry.kind == colourfile::kData    ? "colour-data"
+                                                            : nullptr;
+    if (kind)
+      sections.push_back({{"kind", kind},
+                          {"level", entry.level},
+                          {"offset", entry.offset},
+                          {"bytes", entry.length},
+                          {"items", entry.itemCount}});
+  }
+  return sections;
+}
 
 // Validates the open file `fd` (the bytes checked are the inode held,
 // whatever happens to the path meanwhile); errors call it `name`.
@@ -83,7 +107,8 @@ DagInfo describe(const std::string& id, const std::string& name, const struct st
          {"type", "rgb8"},
          {"encoding", c.colour->encoding() == colourfile::kLossless ? "lossless" : "bounded-error"},
          {"max_error", c.colour->maxError()},
-         {"bytes", c.colour->bytes()}});
+         {"bytes", c.colour->bytes()},
+         {"sections", colourSections(file.bytes())}});
   const nlohmann::json meta = {
       {"id", id},
       {"bytes", info.bytes},

@@ -1,8 +1,10 @@
 // What the viewer knows of the .svdag file (docs/format.md), from GET
-// /v1/dags/{id}/meta: the grid and where each section lies. Version 1 has
-// interior levels and a leaf level; a later file may add sections (colour
-// attributes, another encoding) as further kinds, which a plan carries
-// along as `sections` of their own and this viewer leaves out.
+// /v1/dags/{id}/meta: the grid and where each section lies. The levels are
+// plain (kinds 1 and 2) or compact (kinds 4 and 5, expanded by compact.js);
+// a colour file (section 16) adds its directory, count and data sections,
+// which the /meta lists under its colour attribute. Each DAG level l is
+// fetched as one range with the colour sections that follow it in the file
+// (section 13: a prefix that ends with them is a coloured level of detail).
 
 export const kMaxDepth = 21;
 
@@ -20,21 +22,29 @@ export function planOf(meta) {
     throw new Error(`the /meta's grid (origin ${JSON.stringify(header.origin)}, voxel size ${header.voxel_size}) is not three finite numbers and a positive one`);
   const levels = [];
   const sections = [];
+  const plainKinds = ['interior', 'leaves'], compactKinds = ['compact-interior', 'compact-leaves'];
   for (const s of meta.levels) {
-    if (s.kind === 'interior' || s.kind === 'leaves') levels.push(s);
+    if (plainKinds.includes(s.kind) || compactKinds.includes(s.kind)) levels.push(s);
     else sections.push(s);
   }
   if (levels.length !== depth - 1) throw new Error(`the DAG has ${levels.length} levels, its depth ${depth} needs ${depth - 1}`);
+  const compact = compactKinds.includes(levels[0].kind);
+  const kinds = compact ? compactKinds : plainKinds;
   levels.forEach((s, i) => {
-    const kind = i === depth - 2 ? 'leaves' : 'interior';
+    const kind = i === depth - 2 ? kinds[1] : kinds[0];
     if (s.level !== i || s.kind !== kind) throw new Error(`level ${i} of the /meta is not the ${kind} level`);
-    if (!(s.bytes > 0) || s.bytes % (kind === 'leaves' ? 8 : 4) !== 0) throw new Error(`level ${i}: ${s.bytes} bytes`);
+    const unit = compact ? (kind === kinds[1] ? 8 : 1) : kind === kinds[1] ? 8 : 4;
+    if (!(s.bytes > 0) || s.bytes % unit !== 0) throw new Error(`level ${i}: ${s.bytes} bytes`);
   });
+  const colour = colourOf(meta, depth);
+  if (colour && compact)
+    throw new Error('this DAG has compact levels with colour, which this viewer does not read yet: convert it to the plain encoding to view it');
   // Every section where the file has room for it, in order, none overlapping:
   // a /meta that says otherwise would have the page read other bytes as a level.
   if (!Number.isSafeInteger(meta.bytes) || meta.bytes <= 0) throw new Error(`the /meta gives the file ${meta.bytes} bytes`);
+  const all = [...meta.levels, ...(colour ? colour.sections : [])];
   let end = 0;
-  for (const s of [...meta.levels].sort((a, b) => a.offset - b.offset)) {
+  for (const s of all.sort((a, b) => a.offset - b.offset)) {
     const what = `the /meta's ${s.kind} section at ${s.offset} (${s.bytes} bytes)`;
     if (!Number.isSafeInteger(s.offset) || !Number.isSafeInteger(s.bytes) || s.offset % 4 !== 0 || s.bytes < 0)
       throw new Error(`${what} is not a 4-aligned byte range`);
@@ -49,9 +59,67 @@ export function planOf(meta) {
     depth,
     origin: header.origin,
     voxelSize: header.voxel_size,
+    compact,
     levels,
+    colour,
+    groups: groupsOf(levels, colour, depth),
     sections,
   };
+}
+
+// The colour attribute's sections from the /meta (docs/format.md, section
+// 16), or null without one: {encoding, maxError, directory, counts[l] (l =
+// 1 .. depth-3), data[k] (k = 0 .. depth), sections}.
+function colourOf(meta, depth) {
+  if (meta.attributes === undefined) return null;
+  if (!Array.isArray(meta.attributes)) throw new Error('the /meta\'s attributes are not a list');
+  const attribute = meta.attributes.find((a) => typeof a === 'object' && a !== null && a.name === 'colour');
+  if (!attribute) return null;
+  const encodings = { lossless: 1, 'bounded-error': 2 };
+  const maxError = attribute.max_error;
+  if (!(attribute.encoding in encodings) || !Number.isInteger(maxError) || maxError < 0 || maxError > 255 || (attribute.encoding === 'lossless') !== (maxError === 0))
+    throw new Error(`the /meta's colour is encoded "${attribute.encoding}" with error ${maxError}, which this viewer does not read`);
+  if (!Array.isArray(attribute.sections)) throw new Error('the /meta lists no colour sections');
+  const colour = { encoding: encodings[attribute.encoding], maxError, directory: null, counts: [], data: [], sections: attribute.sections };
+  for (const s of attribute.sections) {
+    const what = `the /meta's ${s && s.kind} section of level ${s && s.level}`;
+    if (typeof s !== 'object' || s === null || !Number.isInteger(s.level) || !Number.isSafeInteger(s.items) || s.items < 0) throw new Error(`${what} is not a section`);
+    const slot = s.kind === 'colour-directory' ? null : s.kind === 'colour-counts' ? colour.counts : s.kind === 'colour-data' ? colour.data : undefined;
+    if (slot === undefined) throw new Error(`${what} is of no kind this viewer knows`);
+    if (slot === null) {
+      if (colour.directory) throw new Error(`${what} is a second directory`);
+      colour.directory = s;
+    } else {
+      if (slot[s.level]) throw new Error(`${what} is there twice`);
+      slot[s.level] = s;
+    }
+  }
+  const missing = (what, from, to, slot) => {
+    for (let l = from; l <= to; ++l) if (!slot[l]) throw new Error(`the /meta lists no colour ${what} of level ${l}`);
+    if (slot.length > to + 1) throw new Error(`the /meta lists colour ${what} of level ${slot.length - 1}, past ${to}`);
+  };
+  if (!colour.directory || colour.directory.bytes !== 72) throw new Error('the /meta lists no colour directory of 72 bytes');
+  missing('counts', 1, depth - 3, colour.counts);
+  missing('data', 0, depth, colour.data);
+  if (colour.counts[0]) throw new Error('the /meta lists colour counts of level 0');
+  return colour;
+}
+
+// Per DAG level l, the sections fetched with it (its level, its counts and
+// the colours of the octree levels its masks give) and the one byte range
+// [offset, end) that holds them; the directory goes with level 0.
+function groupsOf(levels, colour, depth) {
+  return levels.map((level, l) => {
+    const parts = [level];
+    if (colour) {
+      if (l === 0) parts.push(colour.directory, colour.data[0], colour.data[1]);
+      else if (l < depth - 2) parts.push(colour.counts[l], colour.data[l + 1]);
+      else parts.push(colour.data[depth - 1], colour.data[depth]);
+    }
+    const offset = Math.min(...parts.map((s) => s.offset));
+    const end = Math.max(...parts.map((s) => s.offset + s.bytes));
+    return { offset, end, bytes: end - offset };
+  });
 }
 
 // The box of the set voxels as far as interior levels 0 .. last of `words`

@@ -7,7 +7,10 @@
 // direction is negative. It stops at the first set cube that is a voxel, no
 // wider than the cone uConeSlope * t (level of detail), or whose level is not
 // loaded yet (so the picture is whole at every stage of the stream). The
-// hit is shaded as `svodag render` shades it (render/shading.cpp, Lambert).
+// hit is shaded as `svodag render` shades it (render/shading.cpp, Lambert),
+// with the colour of the cell it hit where the file has colours: the cell's
+// rank from the counts on its path (ColourAttribute::rank), its value from
+// its block (ColourAttribute::value), sRGB decoded to linear light.
 precision highp float;
 precision highp int;
 precision highp usampler2D;
@@ -30,6 +33,15 @@ uniform vec2 uSize;
 uniform float uConeSlope;  // 0: every ray down to its voxel
 uniform vec3 uLight;       // unit, towards the light
 uniform int uMaxSteps;     // at most kMaxSteps: the steps a ray may take
+// Colour (colour.js, tracer.js), words in uNodes: per DAG level l (1 ..
+// depth-3) the word of its node-index table (per 32 words: the node starts
+// before them, a bit per start) and of its counts (depth-l-1 per node);
+// per octree level k the word of its data section, of its block stream,
+// its block size (log 2) and its cell count.
+uniform ivec4 uLevelAux[kMaxDepth];
+uniform ivec4 uColourLevel[kMaxDepth + 1];
+uniform int uColours;   // 1: shade with the file's colours
+uniform int uMaxError;  // of the colour's encoding; 0: lossless
 
 out vec4 outColour;
 
@@ -108,6 +120,105 @@ void descend(int octant) {
   }
   shift -= 1;
   pickChild();
+}
+
+// --- colour (docs/format.md, section 16) ---------------------------------------
+
+int bitCount32(uint x) {
+  x = x - ((x >> 1) & 0x55555555u);
+  x = (x & 0x33333333u) + ((x >> 2) & 0x33333333u);
+  return int((((x + (x >> 4)) & 0x0f0f0f0fu) * 0x01010101u) >> 24);
+}
+
+// `width` (0 .. 32) bits from bit `bit` of the words from `base`, least significant first.
+uint bitsAt(int base, uint bit, int width) {
+  if (width == 0) return 0u;
+  int word = base + int(bit >> 5);
+  uint shiftIn = bit & 31u;
+  uint v = wordAt(word) >> shiftIn;
+  if (int(shiftIn) + width > 32) v |= wordAt(word + 1) << (32u - shiftIn);
+  return width == 32 ? v : v & ((1u << uint(width)) - 1u);
+}
+
+// The node index of word `ref` of interior level `l`.
+uint nodeIndex(int l, int ref) {
+  int table = uLevelAux[l].x + 2 * (ref >> 5);
+  uint below = (1u << uint(ref & 31)) - 1u;
+  return wordAt(table) + uint(bitCount32(wordAt(table + 1) & below));
+}
+
+int occupiedOctants(uint lo, uint hi) { return bitCount8(nonZeroBytes(lo, hi)); }
+
+// The cells of octree level k below the node `ref` of DAG level j.
+uint countBelow(int j, int ref, int k) {
+  if (k == j) return 1u;
+  if (j == uDepth - 2) {
+    int leaf = uLevelBase[j] + 2 * ref;
+    uint lo = wordAt(leaf), hi = wordAt(leaf + 1);
+    return uint(k == uDepth ? bitCount32(lo) + bitCount32(hi) : occupiedOctants(lo, hi));
+  }
+  if (k == j + 1) return uint(bitCount8(wordAt(uLevelBase[j] + ref) & 0xffu));
+  int n = uDepth - j - 1;
+  return wordAt(uLevelAux[j].y + int(nodeIndex(j, ref)) * n + (k - j - 2));
+}
+
+int octantOf(ivec3 cell, int bit) {
+  return ((cell.x >> bit) & 1) | (((cell.y >> bit) & 1) << 1) | (((cell.z >> bit) & 1) << 2);
+}
+
+// The Morton rank of the set cell `cell` of octree level k >= 1.
+uint rankOf(int k, ivec3 cell) {
+  int brick = uDepth - 2;
+  uint index = 0u;
+  int node = uLevelBase[0], ref = 0;
+  for (int l = 0; l < kMaxDepth; ++l) {
+    if (l >= k || l >= brick) break;
+    uint mask = wordAt(node) & 0xffu;
+    int slot = bitCount8(mask & ((1u << octantOf(cell, k - 1 - l)) - 1u));
+    for (int s = 0; s < 7; ++s) {
+      if (s >= slot) break;
+      index += countBelow(l + 1, int(wordAt(node + 1 + s)), k);
+    }
+    ref = int(wordAt(node + 1 + slot));
+    if (l + 1 < brick) node = uLevelBase[l + 1] + ref;
+  }
+  if (k <= brick) return index;
+  int leaf = uLevelBase[brick] + 2 * ref;
+  uint lo = wordAt(leaf), hi = wordAt(leaf + 1);
+  int octant = octantOf(cell, k - 1 - brick);
+  if (k == brick + 1) return index + uint(bitCount8(nonZeroBytes(lo, hi) & ((1u << octant) - 1u)));
+  int bit = 8 * octant + octantOf(cell, 0);
+  uint below = bit < 32 ? uint(bitCount32(lo & ((1u << uint(bit)) - 1u))) : uint(bitCount32(lo) + bitCount32(hi & ((1u << uint(bit - 32)) - 1u)));
+  return index + below;
+}
+
+// The 8-bit sRGB value of rank `rank` of octree level k, from its block.
+uvec3 valueOf(int k, uint rank) {
+  ivec4 level = uColourLevel[k];
+  int stream = level.y, blockLog2 = level.z;
+  uint block = rank >> uint(blockLog2);
+  uint bit = wordAt(level.x + 2 + 2 * int(block >> 3));  // the group's first block (the low word)
+  uint blockValues = 1u << uint(blockLog2);
+  for (uint b = block & ~7u; b < block; ++b) {  // at most 7 full blocks before it in its group
+    uint w = bitsAt(stream, bit + 24u, 12);
+    bit += 36u + blockValues * ((w & 15u) + ((w >> 4) & 15u) + (w >> 8));
+  }
+  uint base = bitsAt(stream, bit, 24);
+  uint w = bitsAt(stream, bit + 24u, 12);
+  ivec3 width = ivec3(int(w & 15u), int((w >> 4) & 15u), int(w >> 8));
+  bit += 36u + (rank & (blockValues - 1u)) * uint(width.x + width.y + width.z);
+  uint step = uint(2 * uMaxError + 1);
+  uvec3 v;
+  for (int c = 0; c < 3; ++c) {
+    uint q = bitsAt(stream, bit, width[c]);
+    bit += uint(width[c]);
+    v[c] = min(255u, ((base >> uint(8 * c)) & 255u) + q * step + uint(uMaxError));
+  }
+  return v;
+}
+
+float srgbToLinear(float c) {
+  return c <= 0.04045 ? c / 12.92 : pow((c + 0.055) / 1.055, 2.4);
 }
 
 void main() {
@@ -201,5 +312,23 @@ void main() {
   else normal[a] = d[a] > 0.0 ? -1.0 : 1.0;
   float direct = max(0.0, dot(normal, uLight));
   float shade = 0.22 + 0.78 * direct;
-  outColour = vec4(clamp(vec3(0.86, 0.80, 0.70) * shade, 0.0, 1.0), 1.0);
+  vec3 albedo = vec3(0.86, 0.80, 0.70);
+  int k = uDepth - shift;  // the octree level of the cube hit
+  if (uColours == 1 && k >= 1 && (k <= uLoaded || uLoaded == uDepth - 1)) {
+    // The cube's real (not mirrored) cell at its level.
+    int width = 1 << shift;
+    ivec3 corner = c;
+    for (int i = 0; i < 3; ++i)
+      if (((flip >> i) & 1) != 0) corner[i] = gridSize - c[i] - width;
+    uint rank = rankOf(k, corner >> shift);
+    // A rank past its level cannot come from checked counts: magenta, not
+    // a read past the level's colours.
+    if (rank >= uint(uColourLevel[k].w)) {
+      outColour = vec4(1.0, 0.0, 1.0, 1.0);
+      return;
+    }
+    vec3 srgb = vec3(valueOf(k, rank)) / 255.0;
+    albedo = vec3(srgbToLinear(srgb.r), srgbToLinear(srgb.g), srgbToLinear(srgb.b));
+  }
+  outColour = vec4(clamp(albedo * shade, 0.0, 1.0), 1.0);
 }

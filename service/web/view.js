@@ -6,11 +6,13 @@
 // the cost of waiting for the GPU after each frame), stall (seconds the
 // server may send nothing before the page gives up; default 30), steps
 // (the steps a ray may take, at most and by default 4096: a ray out of
-// steps is drawn magenta). The camera is in the
+// steps is drawn magenta), colours=0 (grey, as `svodag render` with
+// "colours": false; the Colours button toggles it). The camera is in the
 // fragment (camera.js). window.viewerState says how far it is, for people
 // and for the tests (tests/view_test.py).
 
-import { planOf, coarseBox, checkLevel } from './svdag.js';
+import { planOf, coarseBox } from './svdag.js';
+import { LevelDecoder } from './decode.js';
 import { fetchRange, fetchWatched, setStallSeconds } from './stream.js';
 import { OrbitCamera } from './camera.js';
 import { Tracer } from './tracer.js';
@@ -33,6 +35,7 @@ const options = {
   timing: query.get('timing') === '1',
   stallSeconds: number('stall', 30) || 30,
   maxSteps: Math.min(4096, Math.floor(number('steps', 4096))),
+  colours: query.get('colours') !== '0',
 };
 setStallSeconds(options.stallSeconds);
 const id = decodeURIComponent(location.pathname.replace(/^\/view\//, ''));
@@ -50,6 +53,8 @@ const state = {
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
   budgetStop: null,   // why the stream stops short of the last level
+  colour: false,      // the file has colours
+  colours: options.colours,  // and the picture shows them
   frames: [],         // {levels, bytes, camera, at, ms}: the pictures drawn (ms: with timing=1)
   arrivals: [],       // {level, bytes, at}: when each level was in (at: ms since the page's start)
   done: false,
@@ -91,8 +96,8 @@ function draw() {
   const rays = camera.rays(plan, width, height);
   const coneSlope = (options.lod * 2 * rays.tanHalfFov) / height;
   lastTraceable = camera.copy();
-  tracer.draw(rays, coneSlope, light, options.maxSteps);
-  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), at: started, ms: null };
+  tracer.draw(rays, coneSlope, light, options.maxSteps, state.colours);
+  const frame = { levels: tracer.loaded, bytes: state.bytesLoaded, camera: camera.fragment(), colours: state.colours && state.colour, at: started, ms: null };
   if (options.timing) {
     tracer.finish();
     frame.ms = performance.now() - started;
@@ -206,6 +211,17 @@ document.getElementById('save').addEventListener('click', () => {
     setTimeout(() => URL.revokeObjectURL(link.href), 10000);
   }, 'image/png');
 });
+const colourButton = document.getElementById('colours');
+function showColourButton() {
+  colourButton.hidden = !state.colour;
+  colourButton.textContent = state.colours ? 'Colours: on' : 'Colours: off';
+  colourButton.setAttribute('aria-pressed', String(state.colours));
+}
+colourButton.addEventListener('click', () => {
+  state.colours = !state.colours;
+  showColourButton();
+  requestDraw();
+});
 document.getElementById('fit').addEventListener('click', () => {
   if (!plan) return;
   fitCamera();
@@ -241,16 +257,29 @@ async function text(url) {
   return body;
 }
 
-// The first levels that lie within 64 KB of the root's start and a 20th of
-// the file (the file packs them in order, with at most 4 bytes of padding
-// between), so the first picture always comes from a small part of the file:
+// The first DAG levels (each with its colour sections, svdag.js groupsOf)
+// that lie within 64 KB of the first one's start and a 20th of the file
+// (the file packs them in order, with at most 7 bytes of padding between),
+// so the first picture always comes from a small part of the file:
 // {count, offset, length} of the one range that holds them.
-function coarsePrefix(levels, fileBytes) {
+function coarsePrefix(groups, fileBytes) {
   const limit = Math.min(64 * 1024, fileBytes / 20);
-  const end = (l) => levels[l].offset + levels[l].bytes;
   let count = 1;
-  while (count < levels.length && end(count) - levels[0].offset <= limit) ++count;
-  return { count, offset: levels[0].offset, length: end(count - 1) - levels[0].offset };
+  while (count < groups.length && groups[count].end - groups[0].offset <= limit) ++count;
+  return { count, offset: groups[0].offset, length: groups[count - 1].end - groups[0].offset };
+}
+
+// The words DAG level l takes in the texture: the file's own sizes (a
+// compact level's expansion is larger, and known once it is in).
+function wordsOf(plan, l) {
+  const depth = plan.depth, c = plan.colour;
+  const level = Math.ceil(plan.levels[l].bytes / 4);
+  if (!c) return level;
+  let words = level;
+  if (l >= 1 && l <= depth - 3) words += 2 * Math.ceil(level / 32) + c.counts[l].items * (depth - l - 1);
+  const ks = l === 0 ? [0, 1] : l < depth - 2 ? [l + 1] : [depth - 1, depth];
+  for (const k of ks) words += Math.ceil(c.data[k].bytes / 4);
+  return words;
 }
 
 async function start() {
@@ -268,6 +297,8 @@ async function start() {
     throw new Error(`the /meta is not JSON (${e.message})`);
   }
   plan = planOf(meta);
+  state.colour = plan.colour !== null;
+  showColourButton();
   // The coarse levels in one request, asked for before the GPU is set up
   // (which takes a second on a software rasteriser): one round trip before
   // the first picture instead of one per level.
@@ -275,47 +306,56 @@ async function start() {
     state.bytesLoaded += got;
     showProgress();
   };
-  const prefix = coarsePrefix(plan.levels, plan.bytes);
+  const prefix = coarsePrefix(plan.groups, plan.bytes);
   const prefixBytes = fetchRange(dagUrl, plan.checksum, prefix.offset, prefix.length, received);
   prefixBytes.catch(() => {});  // awaited in the stream below, or the stream failed first
   tracer = new Tracer(canvas, { vertex, fragment });
+  tracer.maxError = plan.colour ? plan.colour.maxError : 0;
   const linked = tracer.linked().then(requestDraw, fail);
   sizeCanvas();
   window.addEventListener('resize', sizeCanvas);
 
   // The deepest level whose levels, with every one above it, fit the budget.
   const budget = Math.min(options.budgetBytes, tracer.capacityBytes());
+  const rowBytes = 4 * 2 ** tracer.rowShift;
+  const maxRows = Math.min(tracer.maxTextureSize, Math.floor(budget / rowBytes));
+  const limit = options.budgetBytes <= tracer.capacityBytes() ? 'the budget (?budget=MB)' : 'the largest texture this GPU has';
+  const stopMessage = (n, rows) =>
+    `stopped at ${n} of ${plan.levels.length} levels: ${n + 1} would need ${megabytes(rows * rowBytes)} of GPU memory, over ${megabytes(budget)}, ${limit}`;
   state.levelCount = plan.levels.length;
+  const rowsBefore = [0];
+  for (let l = 0; l < plan.levels.length; ++l) rowsBefore.push(rowsBefore[l] + tracer.rowsOf(wordsOf(plan, l)));
   let n = 0;
-  while (n < plan.levels.length && Tracer.bytesOf(plan.levels, n + 1, tracer.rowShift) <= budget) ++n;
+  while (n < plan.levels.length && rowsBefore[n + 1] <= maxRows) ++n;
   if (n === 0) throw new Error(`not even the root level fits in ${megabytes(budget)} of GPU memory`);
-  if (n < plan.levels.length) {
-    const need = Tracer.bytesOf(plan.levels, n + 1, tracer.rowShift);
-    const limit = options.budgetBytes <= tracer.capacityBytes() ? 'the budget (?budget=MB)' : 'the largest texture this GPU has';
-    state.budgetStop = `stopped at ${n} of ${plan.levels.length} levels: ${n + 1} would need ${megabytes(need)} of GPU memory, over ${megabytes(budget)}, ${limit}`;
-  }
+  if (n < plan.levels.length) state.budgetStop = stopMessage(n, rowsBefore[n + 1]);
   state.levelsPlanned = n;
-  state.bytesPlanned = prefix.length + plan.levels.slice(prefix.count, n).reduce((sum, s) => sum + s.bytes, 0);
-  tracer.allocate(plan, n);
+  state.bytesPlanned = prefix.length + plan.groups.slice(prefix.count, n).reduce((sum, g) => sum + g.bytes, 0);
+  tracer.allocate(plan, rowsBefore[n]);
   cameraSet = camera.readFragment(location.hash, plan);
   fitLevel = Math.min(2, plan.depth - 3, n - 1);
   showProgress();
 
-  let checked = null;  // the level before, checked
+  const decoder = new LevelDecoder(plan);
   for (let l = 0; l < n && !state.error; ++l) {
-    const s = plan.levels[l];
-    const at = s.offset - prefix.offset;
-    const bytes = l < prefix.count ? (await prefixBytes).subarray(at, at + s.bytes) : await fetchRange(dagUrl, plan.checksum, s.offset, s.bytes, received);
-    const words = new Uint32Array(bytes.buffer, bytes.byteOffset, bytes.byteLength / 4);
-    checked = checkLevel(plan, l, words, checked);
-    tracer.upload(l, bytes);
+    const g = plan.groups[l];
+    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan.checksum, g.offset, g.bytes, received);
+    const { parts, words, above } = decoder.add(l, bytes);
+    // A compact level above has its references now: to the GPU again.
+    if (above) tracer.place(l - 1, above, maxRows);
+    if (!tracer.place(l, parts, maxRows)) {
+      // A compact level expanded past what the budget holds.
+      state.budgetStop = stopMessage(l, tracer.usedRows + tracer.rowsOf(parts.level.length));
+      state.levelsPlanned = l;
+      break;
+    }
     if (l <= fitLevel) coarseWords.push(words);
     if (!cameraSet && l === fitLevel) {
       fitCamera();
       history.replaceState(null, '', location.pathname + location.search + camera.fragment());
     }
     state.levelsLoaded = l + 1;
-    state.arrivals.push({ level: l, bytes: s.bytes, at: performance.now() });
+    state.arrivals.push({ level: l, bytes: g.bytes, at: performance.now() });
     showProgress();
     requestDraw();
   }
