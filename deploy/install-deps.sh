@@ -18,7 +18,7 @@ packages=(
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
   python3 python3-yaml python3-venv time                      # time: /usr/bin/time -v for peak memory in bench/
   python3-matplotlib                # plots of the benchmarks in docs/
-  chromium chromium-driver python3-selenium python3-pil  # tests/view_test.py: the viewer in headless Chromium (WebGL2 on SwiftShader)
+  chromium chromium-driver python3-selenium python3-pil nodejs  # tests/view_test.sh: the viewer in headless Chromium (WebGL2 on SwiftShader), its decoding in Node
   pybind11-dev python3-numpy python3-pytest python3-openvdb python3-pip  # python/: the module, its tests (OpenVDB reads the CLI's export)
 )
 

@@ -15,8 +15,16 @@
 #   - the save button saves the picture drawn;
 #   - a GPU memory budget below the file stops the stream at the deepest
 #     level that fits, the page says so, and its picture is whole;
-#   - no message in the browser's console.
-#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR
+#   - no message in the browser's console;
+#   - with a coloured DAG: the page's picture is `svodag render`'s in colour
+#     by the same measure, and with colours off (?colours=0, and the
+#     Colours button) render's with "colours": false;
+#   - with a compact DAG of the same voxels: the page's picture is the
+#     plain DAG's, pixel for pixel;
+#   - hostile bytes of the coloured and compact DAGs (a count, a block
+#     header, a reference to no node of the level below) stop the page
+#     with the fault named.
+#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID]
 import http.client
 import http.server
 import json
@@ -37,6 +45,7 @@ from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.keys import Keys
 
 base, svodag, dag_file, dag_id, work = sys.argv[1:6]
+colour_file, colour_id, compact_file, compact_id = (sys.argv[6:10] + [None] * 4)[:4]
 upstream = urllib.parse.urlparse(base)
 kSize = 256
 kFirstPictureShare = 0.05
@@ -162,14 +171,16 @@ def camera_of(fragment):
     return {k: float(values[k]) for k in ("az", "el", "dist", "tx", "ty", "tz", "fov")}
 
 
-def cpu_picture(camera, name):
+def cpu_picture(camera, name, dag=None, colours=None):
     # camera.js's orbit camera as a scene's position, target and up.
     az, el = math.radians(camera["az"]), math.radians(camera["el"])
     target = [camera["tx"], camera["ty"], camera["tz"]]
     to_camera = [math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)]
     position = [t + c * camera["dist"] for t, c in zip(target, to_camera)]
-    scene = {"dag": os.path.abspath(dag_file), "width": kSize, "height": kSize, "lod": 1,
+    scene = {"dag": os.path.abspath(dag or dag_file), "width": kSize, "height": kSize, "lod": 1,
              "camera": {"position": position, "target": target, "up": [0, 1, 0], "fov": camera["fov"]}}
+    if colours is not None:
+        scene["effects"] = {"colours": colours}
     with open(f"{work}/{name}.json", "w") as f:
         json.dump(scene, f)
     subprocess.run([svodag, "render", f"{work}/{name}.json", "-o", f"{work}/{name}.png"], check=True, capture_output=True)
@@ -185,8 +196,9 @@ def compare(gpu, cpu, what):
     hit_agree = float((hit_gpu == hit_cpu).mean())
     both = hit_gpu & hit_cpu
     shade_agree = float((np.abs(gpu - cpu).max(axis=2)[both] <= kShadeTolerance).mean()) if both.any() else 0.0
+    largest = int(np.abs(gpu - cpu).max(axis=2)[both].max()) if both.any() else 0
     print(f"view_test: {what}: {hit_cpu.mean() * 100:.1f} % of the pixels hit; hit or miss agree on {hit_agree * 100:.2f} %, "
-          f"shade within {kShadeTolerance}/255 on {shade_agree * 100:.2f} %")
+          f"shade within {kShadeTolerance}/255 on {shade_agree * 100:.2f} % (at most {largest}/255 apart)")
     if hit_cpu.mean() < 0.05:
         fail(f"{what}: the CPU picture shows almost nothing; the camera is wrong")
     if hit_agree < 0.99:
@@ -382,16 +394,19 @@ try:
             return json.dumps(m).encode()
         return alter
 
-    def garbled_word(level, word, *values):
-        # The words from `word` of level `level` replaced by `values` in whatever range holds them.
-        at = meta["levels"][level]["offset"] + 4 * word
+    def garbled_bytes(dag, at, data):
+        # The bytes from file offset `at` of DAG `dag` replaced by `data` in whatever range holds them.
         def alter(path, wanted, body):
             m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
-            if path != f"/v1/dags/{dag_id}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - 4 * len(values):
+            if path != f"/v1/dags/{dag}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - len(data):
                 return body
             i = at - int(m.group(1))
-            return body[:i] + b"".join(v.to_bytes(4, "little") for v in values) + body[i + 4 * len(values):]
+            return body[:i] + data + body[i + len(data):]
         return alter
+
+    def garbled_word(level, word, *values):
+        # The words from `word` of level `level` replaced by `values`.
+        return garbled_bytes(dag_id, meta["levels"][level]["offset"] + 4 * word, b"".join(v.to_bytes(4, "little") for v in values))
 
     def shift_level(m):
         m["levels"][2]["offset"] = m["levels"][1]["offset"]
@@ -421,22 +436,95 @@ try:
          "the range ended after"),
         ("a server that stalls", None, "&stall=1", "the server sent nothing for 1 s"),
     ]
-    for number, (what, alter, extra, expected) in enumerate(cases):
-        Hostile.alter, Hostile.stall = alter, alter is None
-        # A query of its own: the same address again would only move to its fragment.
-        driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&case={number}{extra}{fragment}")
-        deadline = time.time() + 120
-        while time.time() < deadline and not (state() or {}).get("error"):
-            time.sleep(0.05)
-        s = state() or {}
-        if not s.get("error"):
-            fail(f"{what}: the page says nothing: {json.dumps(s)[:400]}")
-        shown = driver.find_element("id", "status").text
-        if expected not in s["error"] or shown != s["error"] or s["done"]:
-            fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
-        print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
+    def hostile(cases, dag, first):
+        for number, (what, alter, extra, expected) in enumerate(cases, first):
+            Hostile.alter, Hostile.stall = alter, alter is None
+            # A query of its own: the same address again would only move to its fragment.
+            driver.get(f"{page_base}/view/{dag}?width={kSize}&height={kSize}&case={number}{extra}{fragment}")
+            deadline = time.time() + 120
+            while time.time() < deadline and not (state() or {}).get("error"):
+                time.sleep(0.05)
+            s = state() or {}
+            if not s.get("error"):
+                fail(f"{what}: the page says nothing: {json.dumps(s)[:400]}")
+            shown = driver.find_element("id", "status").text
+            if expected not in s["error"] or shown != s["error"] or s["done"]:
+                fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
+            print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
+    hostile(cases, dag_id, 0)
     Hostile.alter, Hostile.stall = None, False
     Hostile.unstall.set()
+
+    def view(dag, camera, extra=""):
+        # The page's picture of `dag` from `camera`, every level in.
+        shared = "#" + "&".join(f"{k}={v!r}" for k, v in camera.items())
+        driver.get(f"{page_base}/view/{dag}?width={kSize}&height={kSize}{extra}{shared}")
+        return wait_for(f"every level of {dag}", lambda s: s["done"] and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == s["levelCount"])
+
+    if colour_id:
+        # The coloured DAG: the page's picture is render's, in colour and without.
+        cmeta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{colour_id}/meta"], check=True, capture_output=True).stdout)
+        ch = cmeta["header"]
+        ccentre = [o + ch["voxel_size"] * (2 ** ch["depth"]) / 2 for o in ch["origin"]]
+        cstart = {"az": 30, "el": 15, "dist": 1.6 * ch["voxel_size"] * 2 ** ch["depth"],
+                  "tx": ccentre[0], "ty": ccentre[1], "tz": ccentre[2], "fov": 30}
+        shown = view(colour_id, cstart)
+        if not shown["colour"] or not shown["frames"][-1]["colours"]:
+            fail(f"the coloured DAG is drawn without its colours: {json.dumps(shown)[:300]}")
+        coloured = canvas()
+        cpu_colour = cpu_picture(cstart, "colour", colour_file)
+        compare(coloured, cpu_colour, f"{colour_id} in colour")
+        cpu_grey = cpu_picture(cstart, "grey", colour_file, colours=False)
+        if float((np.abs(cpu_colour - cpu_grey).max(axis=2) > kShadeTolerance).mean()) < 0.05:
+            fail("render's coloured and grey pictures hardly differ: the colour comparison proves nothing")
+        # The Colours button: grey, render's picture without colours.
+        driver.find_element("id", "colours").click()
+        toggled = wait_for("the picture with colours off", lambda s: not s["frames"][-1]["colours"])
+        compare(canvas(), cpu_grey, f"{colour_id} with the Colours button off")
+        view(colour_id, cstart, "&colours=0")
+        grey = canvas()
+        compare(grey, cpu_grey, f"{colour_id} with ?colours=0")
+
+        # Hostile colour bytes: a count, a block header.
+        depth = ch["depth"]
+        sections = {(s["kind"], s["level"]): s for s in cmeta["attributes"][0]["sections"]}
+        with open(colour_file, "rb") as f:
+            colour_bytes = f.read()
+        counts = sections[("colour-counts", 2)]
+        count_at = counts["offset"] + 8 + 8 * ((depth - 3 + 7) // 8)  # level 2's first count
+        data = sections[("colour-data", depth)]
+        blocks = -(-data["items"] // 2 ** colour_bytes[data["offset"]])
+        block_at = data["offset"] + 8 + 8 * (-(-blocks // 8)) + 3  # block 0's red and green widths
+        hostile([
+            ("a colour count changed", garbled_bytes(colour_id, count_at, bytes([colour_bytes[count_at] ^ 1])), "", "colour counts of level"),
+            ("a colour block header's widths changed", garbled_bytes(colour_id, block_at, bytes([colour_bytes[block_at] | 0xcc])), "",
+             f"colour level {depth}: block 0: channel"),
+        ], colour_id, 100)
+
+    if compact_id:
+        # The compact DAG of the bunny's voxels: the plain DAG's picture, pixel for pixel.
+        view(compact_id, start)
+        compact = canvas()
+        differ = int((compact != full).any(axis=2).sum())
+        print(f"view_test: {compact_id} (compact): {differ} pixels differ from the plain DAG's picture")
+        if differ:
+            fail(f"the compact DAG's picture differs from the plain one's in {differ} pixels")
+        # Hostile compact bytes: level 1's first reference made to point at no node of level 2.
+        kmeta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{compact_id}/meta"], check=True, capture_output=True).stdout)
+        with open(compact_file, "rb") as f:
+            compact_bytes = f.read()
+        o = kmeta["levels"][1]["offset"]
+        header = compact_bytes[o + 8] | compact_bytes[o + 9] << 8
+        code = next((header >> (2 * k)) & 3 for k in range(8) if (header >> (2 * k)) & 3)
+        width, tbits = compact_bytes[o + code - 1], 6 if compact_bytes[o + 3] == 48 else 3
+        value = int.from_bytes(compact_bytes[o + 10:o + 18], "little")
+        value = (value & ~((1 << width) - 1)) | (((1 << width) - 1) & ~((1 << tbits) - 1))  # position all ones, transform 0
+        hostile([
+            ("a compact reference to no node", garbled_bytes(compact_id, o + 10, value.to_bytes(8, "little")), "",
+             "level 1 of the DAG: node at byte 0 refers to byte"),
+            ("a compact node's empty header", garbled_bytes(compact_id, o + 8, b"\0\0"), "", "level 1 of the DAG: node at byte 0 is empty"),
+        ], compact_id, 200)
+        Hostile.alter = None
     unexpected = [m["message"] for m in driver.get_log("browser") if "svodag viewer: " not in m["message"]]
     if unexpected:
         fail("the browser's console says: " + "; ".join(unexpected))

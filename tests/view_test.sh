@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The browser viewer of svodag-serve (service/viewer.h, service/web):
 # its routes, headers and file rules with curl, then the page itself in
-# headless Chromium (tests/view_test.py). Skipped (77) without Debian's
-# chromium, chromium-driver and python3-selenium (deploy/install-deps.sh).
+# headless Chromium (tests/view_test.py), on the bunny, the coloured head
+# scan and a compact bunny; the page's decoding in Node first
+# (tests/web_test.mjs). Skipped (77) without Debian's chromium,
+# chromium-driver, python3-selenium and nodejs (deploy/install-deps.sh).
 #   tests/view_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -10,7 +12,7 @@ serve=$2
 mesh=$3
 name=view_test
 here=$(cd "$(dirname "$0")" && pwd)
-for need in /usr/bin/chromium /usr/bin/chromedriver; do
+for need in /usr/bin/chromium /usr/bin/chromedriver /usr/bin/node; do
   [ -x "$need" ] || { echo "view_test: skipped: no $need (bash deploy/install-deps.sh installs it)" >&2; exit 77; }
 done
 /usr/bin/python3 -c "import selenium, PIL, numpy" 2>/dev/null ||
@@ -19,6 +21,13 @@ source "$here/serve_lib.sh"
 
 mkdir -p "$work/root"
 "$svodag" build "$mesh" -o "$work/root/bunny.svdag" --depth 9 --threads 2 >/dev/null 2>&1 || fail "cannot build the bunny"
+# The head scan in colour (data/colour), and the bunny compact under each group.
+"$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head.svdag" --depth 10 --threads 2 \
+  >/dev/null 2>&1 || fail "cannot build the head"
+for group in 8 48; do
+  "$svodag" build "$mesh" -o "$work/root/bunny-compact$group.svdag" --depth 9 --threads 2 --encoding compact --symmetry $group \
+    >/dev/null 2>&1 || fail "cannot build the compact bunny"
+done
 
 # Files whose names are no DAG id (markup in them): never listed, so never on the index page.
 cp "$work/root/bunny.svdag" "$work/root/<img src=x onerror=alert(1)>.svdag"
@@ -27,7 +36,7 @@ cp "$work/root/bunny.svdag" "$work/root/a\"b'c.svdag"
 # The viewer's files from beside the binary (the build tree's share/svodag/web).
 start_server --root "$work/root"
 expect 200 GET /v1/dags
-[ "$(grep -o '"id":' "$work/body" | wc -l)" = 1 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
+[ "$(grep -o '"id":' "$work/body" | wc -l)" = 4 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
 # Every answer, errors included, says nosniff and has a policy, once each.
 for request in "GET /" "GET /view/bunny" "GET /web/view.js" "HEAD /web/view.js -I" "GET /web/nothing.js" "GET /view/nothing" \
   "GET /view/.hidden" "POST /view/bunny" "DELETE /web/view.js" "GET /v1/dags/nothing/meta"; do
@@ -86,6 +95,8 @@ for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.t
 done
 expect 200 GET /web/view.js
 
-/usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" || fail "the page (above)"
+/usr/bin/node "$here/web_test.mjs" "$base" bunny head bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
+/usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
+  "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 || fail "the page (above)"
 stop_server
 echo "view_test: ok"
