@@ -469,17 +469,17 @@ try:
         cstart = {"az": 30, "el": 15, "dist": 1.6 * ch["voxel_size"] * 2 ** ch["depth"],
                   "tx": ccentre[0], "ty": ccentre[1], "tz": ccentre[2], "fov": 30}
         shown = view(colour_id, cstart)
-        if not shown["colour"] or not shown["frames"][-1]["colours"]:
-            fail(f"the coloured DAG is drawn without its colours: {json.dumps(shown)[:300]}")
         coloured = canvas()
         cpu_colour = cpu_picture(cstart, "colour", colour_file)
         compare(coloured, cpu_colour, f"{colour_id} in colour")
+        if not shown.get("colour") or not shown["frames"][-1].get("colours"):
+            fail(f"the coloured DAG is drawn without its colours: {json.dumps(shown)[:300]}")
         cpu_grey = cpu_picture(cstart, "grey", colour_file, colours=False)
         if float((np.abs(cpu_colour - cpu_grey).max(axis=2) > kShadeTolerance).mean()) < 0.05:
             fail("render's coloured and grey pictures hardly differ: the colour comparison proves nothing")
         # The Colours button: grey, render's picture without colours.
         driver.find_element("id", "colours").click()
-        toggled = wait_for("the picture with colours off", lambda s: not s["frames"][-1]["colours"])
+        wait_for("the picture with colours off", lambda s: not s["frames"][-1]["colours"])
         compare(canvas(), cpu_grey, f"{colour_id} with the Colours button off")
         view(colour_id, cstart, "&colours=0")
         grey = canvas()
