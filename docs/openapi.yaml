@@ -282,6 +282,17 @@ paths:
                         encoding: {type: string, enum: [lossless, bounded-error]}
                         max_error: {type: integer, description: 'the largest error of a channel, in 8-bit units (0: lossless)'}
                         bytes: {type: integer}
+                        sections:
+                          type: array
+                          description: where the attribute's sections lie in the file (docs/format.md, sections 13 and 16), in table order; what the viewer fetches with each level
+                          items:
+                            type: object
+                            properties:
+                              kind: {type: string, enum: [colour-directory, colour-counts, colour-data]}
+                              level: {type: integer, description: 'counts: the DAG level; data: the octree level; directory: 0'}
+                              offset: {type: integer}
+                              bytes: {type: integer}
+                              items: {type: integer, description: "the table entry's itemCount: nodes of the level (counts), cells (data), 1 (directory)"}
                   metadata: {type: object}
         '404': {$ref: '#/components/responses/NotFound'}
         '400': {$ref: '#/components/responses/BadRequest'}

@@ -57,13 +57,20 @@ kill -0 "$pid" 2>/dev/null || fail "the server is gone"
 plain_voxels=$("$svodag" info "$work/plain.svdag" | sed -n 's/^voxels *//p')
 grep -Eq "\"voxels\":$plain_voxels[,}]" "$work/body" || fail "the voxel count differs from the plain file's"
 expect 200 GET /v1/dags/avocado/meta
-python3 - "$work/body" <<'PY' || fail "the colour attribute is not in /meta: $(cat "$work/body")"
-import json, sys
+python3 - "$work/body" "$work/root/avocado.svdag" <<'PY' || fail "the colour attribute is not in /meta: $(cat "$work/body")"
+import json, struct, sys
 attributes = json.load(open(sys.argv[1]))["attributes"]
 assert len(attributes) == 1, attributes
 a = attributes[0]
 assert (a["name"], a["type"], a["encoding"], a["max_error"]) == ("colour", "rgb8", "bounded-error", 4), a
 assert a["bytes"] > 0, a
+# Its sections (for the viewer) are the table's entries of kinds 6, 7 and 8, in table order.
+data = open(sys.argv[2], "rb").read()
+count = struct.unpack_from("<I", data, 16)[0]
+kinds = {6: "colour-directory", 7: "colour-counts", 8: "colour-data"}
+table = [struct.unpack_from("<IIQQQQ", data, 80 + 40 * i) for i in range(count)]
+expected = [{"kind": kinds[k], "level": l, "offset": o, "bytes": n, "items": items} for k, l, o, n, items, _ in table if k in kinds]
+assert a["sections"] == expected and sum(s["bytes"] for s in expected) == a["bytes"], (a["sections"], expected)
 PY
 # Its preview is in colour: green is the largest channel of most of the
 # avocado's pixels, and of none shaded in the default (warm grey) albedo.

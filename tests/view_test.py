@@ -385,9 +385,9 @@ try:
 
     # Hostile data: each case ends with the page saying what is wrong, the
     # stream stopped short, no level that failed its check on the GPU.
-    def hostile_meta(change):
+    def hostile_meta(change, dag=dag_id):
         def alter(path, wanted, body):
-            if path != f"/v1/dags/{dag_id}/meta":
+            if path != f"/v1/dags/{dag}/meta":
                 return body
             m = json.loads(body)
             change(m)
@@ -523,7 +523,8 @@ try:
             ("a compact reference to no node", garbled_bytes(compact_id, o + 10, value.to_bytes(8, "little")), "",
              "level 1 of the DAG: node at byte 0 refers to byte"),
             ("a compact node's empty header", garbled_bytes(compact_id, o + 8, b"\0\0"), "", "level 1 of the DAG: node at byte 0 is empty"),
-        ], compact_id, 200)
+        ] + ([("compact levels with colour (not read yet)", hostile_meta(lambda m: m.update(attributes=cmeta["attributes"]), compact_id), "",
+               "this DAG has compact levels with colour, which this viewer does not read yet")] if colour_id else []), compact_id, 200)
         Hostile.alter = None
     unexpected = [m["message"] for m in driver.get_log("browser") if "svodag viewer: " not in m["message"]]
     if unexpected:

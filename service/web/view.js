@@ -52,6 +52,7 @@ const state = {
   levelsLoaded: 0,
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
+  gpuBytes: 0,        // of the texture the levels placed take
   budgetStop: null,   // why the stream stops short of the last level
   colour: false,      // the file has colours
   colours: options.colours,  // and the picture shows them
@@ -355,6 +356,7 @@ async function start() {
       history.replaceState(null, '', location.pathname + location.search + camera.fragment());
     }
     state.levelsLoaded = l + 1;
+    state.gpuBytes = tracer.usedRows * rowBytes;
     state.arrivals.push({ level: l, bytes: g.bytes, at: performance.now() });
     showProgress();
     requestDraw();
