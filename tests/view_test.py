@@ -509,6 +509,15 @@ try:
         print(f"view_test: {compact_id} (compact): {differ} pixels differ from the plain DAG's picture")
         if differ:
             fail(f"the compact DAG's picture differs from the plain one's in {differ} pixels")
+        # Its expansion past a budget: the stream stops at the deepest level that fits, and says so
+        # (0.4 MB: the compact sizes admit 7 levels of the bunny at 512^3, the expanded ones 6).
+        driver.get(f"{page_base}/view/{compact_id}?width={kSize}&height={kSize}&budget=0.4{fragment}")
+        budgeted = wait_for("the end of a budgeted compact stream", lambda s: s["done"] and len(s["frames"]) > 0
+                            and s["frames"][-1]["levels"] == s["levelsLoaded"])
+        print(f"view_test: {compact_id} with a budget of 0.4 MB: \"{budgeted['budgetStop']}\"")
+        if not (0 < budgeted["levelsLoaded"] < budgeted["levelCount"]) or "stopped at" not in (budgeted["budgetStop"] or "") \
+                or budgeted["gpuBytes"] > 0.4 * 2 ** 20:
+            fail(f"the budget did not stop the compact stream: {json.dumps(budgeted)[:400]}")
         # Hostile compact bytes: level 1's first reference made to point at no node of level 2.
         kmeta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{compact_id}/meta"], check=True, capture_output=True).stdout)
         with open(compact_file, "rb") as f:
