@@ -18,6 +18,11 @@ export const kMaxCells = 2 ** 31 - 1;
 // `width` (<= 32) bits from bit `bit` of `bytes`, least significant first; 0
 // past the end (a caller checks lengths before it reads).
 export function readBits(bytes, bit, width) {
+  if (width <= 25) {  // the common case: four bytes hold it (a byte past the end reads as 0)
+    const at = (bit / 8) | 0;
+    const word = (bytes[at] | (bytes[at + 1] << 8) | (bytes[at + 2] << 16) | (bytes[at + 3] << 24)) >>> (bit - 8 * at);
+    return width === 0 ? 0 : (word & ((1 << width) - 1)) >>> 0;
+  }
   let value = 0, got = 0;
   let at = Math.floor(bit / 8), used = bit % 8;
   while (got < width) {
@@ -31,20 +36,19 @@ export function readBits(bytes, bit, width) {
   return value;
 }
 
-const bitWidth = (x) => (x === 0 ? 0 : Math.floor(Math.log2(x)) + 1);
-function bitWidthExact(x) {  // Math.log2 rounds near powers of two
-  let w = bitWidth(x);
-  while (w > 0 && x < 2 ** (w - 1)) --w;
-  while (x >= 2 ** w) ++w;
-  return w;
-}
+// The bits x (< 2^32) needs.
+const bitWidthExact = (x) => 32 - Math.clz32(x);
 const popcount = (x) => {
-  let n = 0;
-  for (x >>>= 0; x; x &= x - 1) ++n;
-  return n;
+  x -= (x >>> 1) & 0x55555555;
+  x = (x & 0x33333333) + ((x >>> 2) & 0x33333333);
+  return (Math.imul((x + (x >>> 4)) & 0x0f0f0f0f, 0x01010101) >>> 24);
 };
 // A brick's occupied octants (its non-zero bytes), from its two words.
-const occupied = (lo, hi) => [0, 8, 16, 24].reduce((n, s) => n + (((lo >>> s) & 0xff) !== 0) + (((hi >>> s) & 0xff) !== 0), 0);
+const occupied = (lo, hi) => {
+  let n = 0;
+  for (let s = 0; s < 32; s += 8) n += (((lo >>> s) & 0xff) !== 0) + (((hi >>> s) & 0xff) !== 0);
+  return n;
+};
 
 export class ColourStream {
   // plan: svdag.js planOf with plan.colour.
@@ -260,15 +264,21 @@ export class ColourStream {
         if (width[c] > widthRoom(base[c])) fault(`block ${b}: channel ${c} width ${width[c]} is wider than base ${base[c]} leaves room for`);
       const record = width[0] + width[1] + width[2];
       if (record > 0 && Math.floor((streamBits - bit) / record) < n) fault(`block ${b} runs past the end of the section`);
-      const lo = [Infinity, Infinity, Infinity], hi = [0, 0, 0];
-      for (let i = 0; i < n; ++i)
-        for (let c = 0; c < 3; ++c) {
-          const q = readBits(stream, bit, width[c]);
-          bit += width[c];
-          if (q < lo[c]) lo[c] = q;
-          if (q > hi[c]) hi[c] = q;
-          if (base[c] + q * step > 255) fault(`block ${b}: value ${i} channel ${c} is out of range (${base[c]} + ${q} x ${step} > 255)`);
+      // A value's three residuals in one read (at most 24 bits), split.
+      const [w0, w1] = width, m0 = (1 << w0) - 1, m1 = (1 << w1) - 1, m2 = (1 << width[2]) - 1;
+      const top = [0, 1, 2].map((c) => Math.floor((255 - base[c]) / step));  // the largest residual in range
+      let lo0 = m0, lo1 = m1, lo2 = m2, hi0 = 0, hi1 = 0, hi2 = 0;
+      for (let i = 0; i < n; ++i, bit += record) {
+        const v = readBits(stream, bit, record);
+        const q0 = v & m0, q1 = (v >>> w0) & m1, q2 = (v >>> (w0 + w1)) & m2;
+        if (q0 > top[0] || q1 > top[1] || q2 > top[2]) {
+          const c = q0 > top[0] ? 0 : q1 > top[1] ? 1 : 2, q = [q0, q1, q2][c];
+          fault(`block ${b}: value ${i} channel ${c} is out of range (${base[c]} + ${q} x ${step} > 255)`);
         }
+        lo0 = Math.min(lo0, q0), lo1 = Math.min(lo1, q1), lo2 = Math.min(lo2, q2);
+        hi0 = Math.max(hi0, q0), hi1 = Math.max(hi1, q1), hi2 = Math.max(hi2, q2);
+      }
+      const lo = [lo0, lo1, lo2], hi = [hi0, hi1, hi2];
       for (let c = 0; c < 3; ++c)
         if (lo[c] !== 0 || bitWidthExact(hi[c]) !== width[c]) fault(`block ${b}: channel ${c} is not coded from its least value in the least width`);
     }

@@ -39,11 +39,8 @@ const tables = (() => {
     }));
   }
   // The group acts faithfully on the 8 corners: the octant tables name a transform.
-  for (let a = 0; a < 48; ++a) {
-    compose.push([]);
-    for (let b = 0; b < 48; ++b)
-      compose[a].push([...Array(48).keys()].find((t) => octant[t].every((q, o) => q === octant[a][octant[b][o]])));
-  }
+  const named = new Map(octant.map((o, t) => [o.join(), t]));
+  for (let a = 0; a < 48; ++a) compose.push([...Array(48).keys()].map((b) => named.get(octant[b].map((q) => octant[a][q]).join())));
   const inverse = [...Array(48).keys()].map((t) => compose[t].indexOf(0));
   for (let t = 0; t < 48; ++t) octantFrom.push([...Array(8).keys()].map((o) => octant[inverse[t]][o]));
   return { brickBit, compose, octantFrom };
@@ -51,12 +48,12 @@ const tables = (() => {
 
 // A brick (two words, low first) under transform t.
 function transformBrick(t, lo, hi) {
-  const out = [0, 0];
-  for (let b = 0; b < 64; ++b) {
-    if (!(((b < 32 ? lo : hi) >>> (b & 31)) & 1)) continue;
-    const to = tables.brickBit[t][b];
-    out[to >> 5] |= 1 << (to & 31);
-  }
+  const out = [0, 0], bits = tables.brickBit[t];
+  for (const [word, first] of [[lo, 0], [hi, 32]])
+    for (let x = word >>> 0; x; x &= x - 1) {
+      const to = bits[first + 31 - Math.clz32(x & -x)];  // the lowest set bit's
+      out[to >> 5] |= 1 << (to & 31);
+    }
   return [out[0] >>> 0, out[1] >>> 0];
 }
 
