@@ -24,7 +24,8 @@
 #   - hostile bytes of the coloured and compact DAGs (a count, a block
 #     header, a reference to no node of the level below) stop the page
 #     with the fault named.
-#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID]
+#   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID
+#     [BOUNDED_FILE BOUNDED_ID]] (BOUNDED: a coloured DAG of bounded error, compared in colour too)
 import http.client
 import http.server
 import json
@@ -45,7 +46,7 @@ from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.keys import Keys
 
 base, svodag, dag_file, dag_id, work = sys.argv[1:6]
-colour_file, colour_id, compact_file, compact_id = (sys.argv[6:10] + [None] * 4)[:4]
+colour_file, colour_id, compact_file, compact_id, bounded_file, bounded_id = (sys.argv[6:12] + [None] * 6)[:6]
 upstream = urllib.parse.urlparse(base)
 kSize = 256
 kFirstPictureShare = 0.05
@@ -171,7 +172,7 @@ def camera_of(fragment):
     return {k: float(values[k]) for k in ("az", "el", "dist", "tx", "ty", "tz", "fov")}
 
 
-def cpu_picture(camera, name, dag=None, colours=None):
+def cpu_picture(camera, name, dag=None, effects=None):
     # camera.js's orbit camera as a scene's position, target and up.
     az, el = math.radians(camera["az"]), math.radians(camera["el"])
     target = [camera["tx"], camera["ty"], camera["tz"]]
@@ -179,8 +180,8 @@ def cpu_picture(camera, name, dag=None, colours=None):
     position = [t + c * camera["dist"] for t, c in zip(target, to_camera)]
     scene = {"dag": os.path.abspath(dag or dag_file), "width": kSize, "height": kSize, "lod": 1,
              "camera": {"position": position, "target": target, "up": [0, 1, 0], "fov": camera["fov"]}}
-    if colours is not None:
-        scene["effects"] = {"colours": colours}
+    if effects:
+        scene["effects"] = effects
     with open(f"{work}/{name}.json", "w") as f:
         json.dump(scene, f)
     subprocess.run([svodag, "render", f"{work}/{name}.json", "-o", f"{work}/{name}.png"], check=True, capture_output=True)
@@ -461,20 +462,28 @@ try:
         driver.get(f"{page_base}/view/{dag}?width={kSize}&height={kSize}{extra}{shared}")
         return wait_for(f"every level of {dag}", lambda s: s["done"] and len(s["frames"]) > 0 and s["frames"][-1]["levels"] == s["levelCount"])
 
-    if colour_id:
-        # The coloured DAG: the page's picture is render's, in colour and without.
-        cmeta = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{colour_id}/meta"], check=True, capture_output=True).stdout)
-        ch = cmeta["header"]
-        ccentre = [o + ch["voxel_size"] * (2 ** ch["depth"]) / 2 for o in ch["origin"]]
-        cstart = {"az": 30, "el": 15, "dist": 1.6 * ch["voxel_size"] * 2 ** ch["depth"],
-                  "tx": ccentre[0], "ty": ccentre[1], "tz": ccentre[2], "fov": 30}
-        shown = view(colour_id, cstart)
-        coloured = canvas()
-        cpu_colour = cpu_picture(cstart, "colour", colour_file)
-        compare(coloured, cpu_colour, f"{colour_id} in colour")
+    def in_colour(file, dag, effects=None):
+        # The coloured DAG's picture is render's in colour; its /meta and the camera.
+        m = json.loads(subprocess.run(["curl", "-sf", f"{base}/v1/dags/{dag}/meta"], check=True, capture_output=True).stdout)
+        h = m["header"]
+        c = [o + h["voxel_size"] * (2 ** h["depth"]) / 2 for o in h["origin"]]
+        camera = {"az": 30, "el": 15, "dist": 1.6 * h["voxel_size"] * 2 ** h["depth"], "tx": c[0], "ty": c[1], "tz": c[2], "fov": 30}
+        shown = view(dag, camera)
+        cpu = cpu_picture(camera, f"colour-{dag}", file, effects)
+        compare(canvas(), cpu, f"{dag} in colour")
         if not shown.get("colour") or not shown["frames"][-1].get("colours"):
             fail(f"the coloured DAG is drawn without its colours: {json.dumps(shown)[:300]}")
-        cpu_grey = cpu_picture(cstart, "grey", colour_file, colours=False)
+        return m, camera, cpu
+
+    if bounded_id:
+        # Near enough that rays end at voxels, which render shades with
+        # smooth normals by default and the page with the face's: face here.
+        in_colour(bounded_file, bounded_id, {"normals": "face"})
+    if colour_id:
+        # The coloured DAG: the page's picture is render's, in colour and without.
+        cmeta, cstart, cpu_colour = in_colour(colour_file, colour_id)
+        ch = cmeta["header"]
+        cpu_grey = cpu_picture(cstart, "grey", colour_file, {"colours": False})
         if float((np.abs(cpu_colour - cpu_grey).max(axis=2) > kShadeTolerance).mean()) < 0.05:
             fail("render's coloured and grey pictures hardly differ: the colour comparison proves nothing")
         # The Colours button: grey, render's picture without colours.

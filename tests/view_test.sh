@@ -24,6 +24,8 @@ mkdir -p "$work/root"
 # The head scan in colour (data/colour), and the bunny compact under each group.
 "$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head.svdag" --depth 10 --threads 2 \
   >/dev/null 2>&1 || fail "cannot build the head"
+"$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head-bounded.svdag" --depth 8 --threads 2 \
+  --colour-error 6 >/dev/null 2>&1 || fail "cannot build the head with bounded colour error"
 for group in 8 48; do
   "$svodag" build "$mesh" -o "$work/root/bunny-compact$group.svdag" --depth 9 --threads 2 --encoding compact --symmetry $group \
     >/dev/null 2>&1 || fail "cannot build the compact bunny"
@@ -36,7 +38,7 @@ cp "$work/root/bunny.svdag" "$work/root/a\"b'c.svdag"
 # The viewer's files from beside the binary (the build tree's share/svodag/web).
 start_server --root "$work/root"
 expect 200 GET /v1/dags
-[ "$(grep -o '"id":' "$work/body" | wc -l)" = 4 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
+[ "$(grep -o '"id":' "$work/body" | wc -l)" = 5 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
 # Every answer, errors included, says nosniff and has a policy, once each.
 for request in "GET /" "GET /view/bunny" "GET /web/view.js" "HEAD /web/view.js -I" "GET /web/nothing.js" "GET /view/nothing" \
   "GET /view/.hidden" "POST /view/bunny" "DELETE /web/view.js" "GET /v1/dags/nothing/meta"; do
@@ -97,6 +99,7 @@ expect 200 GET /web/view.js
 
 /usr/bin/node "$here/web_test.mjs" "$base" bunny head bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
 /usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
-  "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 || fail "the page (above)"
+  "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 "$work/root/head-bounded.svdag" head-bounded ||
+  fail "the page (above)"
 stop_server
 echo "view_test: ok"
