@@ -3,7 +3,7 @@
 //   - a plain file, a coloured one and compact ones (8 and 48 transforms)
 //     decode level by level as the page decodes them;
 //   - each compact file expands to the plain file's voxels, brick for brick
-//     in Morton order;
+//     in Morton order, and stops before a level past its bound of words;
 //   - the coloured file's cell counts per level are the file's;
 //   - hostile bytes (a count, a block header, a block's residual width, a
 //     group offset, compact references past their level or into a node,
@@ -87,6 +87,22 @@ for (const id of compactIds) {
   // composed transforms, and kept twice: more words than the plain file,
   // never fewer (docs/viewing.md gives the share).
   if (words < plainWords || words > 1.25 * plainWords) fail(`${id}: expanded to ${words} words, the plain file has ${plainWords}`);
+}
+
+// An expansion past its bound stops before the level is built: the level
+// of the first instance past 20000 words.
+for (const id of compactIds) {
+  const compact = await load(id);
+  const plan = planOf(compact.meta);
+  const decoder = new LevelDecoder(plan, 20000);
+  let words = 0, stopped = -1;
+  for (let l = 0; l < plan.groups.length && stopped < 0; ++l) {
+    const got = decoder.add(l, compact.bytes.slice(plan.groups[l].offset, plan.groups[l].end));
+    if (got.parts) words += got.words.length;
+    else stopped = l;
+  }
+  console.log(`web_test: ${id} expanded within 20000 words: stopped before level ${stopped}, after ${words} words`);
+  if (stopped < 1 || words > 20000) fail(`${id}: the expansion did not stop at its bound`);
 }
 
 const coloured = await load(colourId);

@@ -17,6 +17,9 @@
 
 import { readBits } from './colour.js';
 
+const kMaxInstances = 2 ** 24;
+const kTooLarge = new Error('the expansion passes its bound');
+
 const kPermutations = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
 
 // transformCoords of core/symmetry.cpp: coordinate i of the image is
@@ -58,28 +61,51 @@ function transformBrick(t, lo, hi) {
 }
 
 export class CompactExpander {
-  constructor(plan) {
+  // maxWords: the most plain words the texture may hold (the budget): an
+  // expansion past it stops before it is built (a hostile file's nodes,
+  // each reached by many transforms, could otherwise fill the memory).
+  constructor(plan, maxWords = Infinity) {
     this.depth = plan.depth;
+    this.maxWords = maxWords;
+    this.words = 0;  // of the levels expanded
     this.group = 0;
     this.above = null;  // the last level: {nodes, instances, words}
   }
 
   // Level l's compact bytes; returns the plain words of level l (their
   // references filled in when level l+1 comes) and whether the words of
-  // level l-1, which this call completes, changed (to go to the GPU again).
+  // level l-1, which this call completes, changed (to go to the GPU again);
+  // or {words: null} when the expansion would pass maxWords or the 2^24
+  // nodes a level may expand to here (a JavaScript Map's most entries).
   addLevel(l, bytes) {
     const leaves = l === this.depth - 2;
     const level = leaves ? this.leafLevel(l, bytes) : this.interiorLevel(l, bytes);
     // The instances of this level: (node, transform) pairs, each once, in
     // the order the level above meets them.
     const instances = [], index = new Map();
+    let words = this.words;  // with this level's instances so far
     const instance = (node, t) => {
       const key = node * 48 + t;
       let i = index.get(key);
-      if (i === undefined) index.set(key, (i = instances.push([node, t]) - 1));
+      if (i === undefined) {
+        words += leaves ? 2 : 1 + level.nodes[node].refs.length;
+        if (instances.length >= kMaxInstances || words > this.maxWords) throw kTooLarge;
+        index.set(key, (i = instances.push([node, t]) - 1));
+      }
       return i;
     };
     const children = [];  // per instance of the level above: its children's instances, real octant order
+    try {
+      this.instancesOf(l, level, leaves, instance, children);
+    } catch (e) {
+      if (e === kTooLarge) return { words: null, abovePatched: false };
+      throw e;
+    }
+    return this.plainLevel(l, level, leaves, instances, children);
+  }
+
+  // The instances of level l the level above reaches, and each one's children.
+  instancesOf(l, level, leaves, instance, children) {
     if (l === 0) {
       if (level.nodes.length !== 1) throw new Error(`level 0 of the DAG: ${level.nodes.length} nodes, not one root`);
       instance(0, level.rootTransform);
@@ -103,6 +129,9 @@ export class CompactExpander {
         children.push(kids);
       }
     }
+  }
+
+  plainLevel(l, level, leaves, instances, children) {
     // This level's plain words: a node's mask in real octants, then its
     // references (filled when the next level is in); a leaf's brick transformed.
     let words;
@@ -127,6 +156,7 @@ export class CompactExpander {
       above.instances.forEach((_, i) => children[i].forEach((c, k) => (above.words[above.starts[i] + 1 + k] = leaves ? c : level.starts[c])));
     }
     this.above = { nodes: level.nodes, instances, words, starts: level.starts };
+    this.words += words.length;
     return { words, abovePatched: l > 0 };
   }
 

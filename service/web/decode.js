@@ -10,23 +10,26 @@ import { ColourStream } from './colour.js';
 import { CompactExpander } from './compact.js';
 
 export class LevelDecoder {
-  constructor(plan) {
+  // maxWords: the words the texture may hold (a compact level expanded past them is not built).
+  constructor(plan, maxWords = Infinity) {
     this.plan = plan;
     this.colours = plan.colour ? new ColourStream(plan) : null;
-    this.expander = plan.compact ? new CompactExpander(plan) : null;
+    this.expander = plan.compact ? new CompactExpander(plan, maxWords) : null;
     this.checked = null;  // the level before, checked
     this.placed = [];     // each level's parts
   }
 
   // Levels in order, root first. Returns {parts, words, above}: above, the
   // parts of level l-1 when this level completed them (a compact level's
-  // references), to go to the GPU again; else null. Throws on any fault.
+  // references), to go to the GPU again; else null; parts null when a
+  // compact level's expansion passes maxWords. Throws on any fault.
   add(l, bytes) {
     const plan = this.plan, g = plan.groups[l];
     const part = (s) => bytes.subarray(s.offset - g.offset, s.offset - g.offset + s.bytes);
     let words, above = null;
     if (this.expander) {
       const expanded = this.expander.addLevel(l, part(plan.levels[l]));
+      if (!expanded.words) return { parts: null, words: null, above: null };
       words = expanded.words;
       if (expanded.abovePatched) above = this.placed[l - 1];
     } else {

@@ -337,11 +337,17 @@ async function start() {
   fitLevel = Math.min(2, plan.depth - 3, n - 1);
   showProgress();
 
-  const decoder = new LevelDecoder(plan);
+  const decoder = new LevelDecoder(plan, maxRows * 2 ** tracer.rowShift);
   for (let l = 0; l < n && !state.error; ++l) {
     const g = plan.groups[l];
     const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan.checksum, g.offset, g.bytes, received);
     const { parts, words, above } = decoder.add(l, bytes);
+    if (!parts) {
+      // A compact level whose expansion alone passes the budget.
+      state.budgetStop = `stopped at ${l} of ${plan.levels.length} levels: ${l + 1} would need more than ${megabytes(budget)} of GPU memory, ${limit}`;
+      state.levelsPlanned = l;
+      break;
+    }
     // A compact level above has its references now: to the GPU again.
     if (above) tracer.place(l - 1, above, maxRows);
     if (!tracer.place(l, parts, maxRows)) {
