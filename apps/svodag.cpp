@@ -256,6 +256,11 @@ int main(int argc, char** argv) {
                     "bound on each colour channel's error in the file, 0..255 sRGB codes "
                     "(default: 0, lossless)")
         ->check(CLI::Range(0, 255));
+    cmd->add_option("--side-files-under", build.sideFilesUnder,
+                    "every file a mesh names (MTL libraries, textures, glTF buffers and images) "
+                    "must lie under DIR: no absolute name, no .., no symlink out, regular files "
+                    "only (default: anywhere)")
+        ->check(CLI::ExistingDirectory);
   };
   auto* buildCmd = app.add_subcommand("build", "voxelize meshes into one .svdag file");
   addGridOptions(buildCmd);

@@ -20,6 +20,7 @@ add_library(svodag_formats
   mesh/off.cpp
   mesh/ply.cpp
   mesh/polygon.cpp
+  mesh/side_files.cpp
   mesh/stl.cpp
   mesh/surface_colour.cpp
   mesh/text_scan.cpp

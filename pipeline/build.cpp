@@ -160,6 +160,7 @@ BuildReport buildInMemory(const BuildOptions& options) {
   const int threads = threadCount(options.threads);
   ReadOptions read;
   read.skipBad = options.skipBad;
+  read.sideFilesUnder = options.sideFilesUnder;
   const std::string sceneName = options.inputs.size() == 1 ? options.inputs[0] : "the input meshes";
   std::vector<InputFile> inputs;
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
@@ -221,6 +222,7 @@ BuildReport build(const BuildOptions& options) {
   read.skipBad = options.skipBad;
   read.vertexMemoryBudget = MemoryPlan::of(budget).vertexStore;
   read.colour = options.colour;
+  read.sideFilesUnder = options.sideFilesUnder;
   checkColourError(options.colourMaxError);
 
   // The work directory: a rerun of the same build continues; a different

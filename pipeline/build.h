@@ -32,6 +32,10 @@ struct BuildOptions {
   bool colour = true;
   int colourMaxError = 0;
   std::string textureReader;  // the texture module (pipeline/texture.h); empty: beside svodag
+  // Where every side file a mesh names (MTL libraries, textures, glTF
+  // buffers and images) must lie (--side-files-under, formats/mesh/side_files.h);
+  // empty: anywhere. Not part of the manifest: it changes no byte of the output.
+  std::string sideFilesUnder;
   // 0: plain levels (version 1); 8 or 48: compact levels reduced under that
   // group (version 2), the bytes `svodag convert --encoding compact` gives.
   int symmetry = 0;

@@ -22,6 +22,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/off_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/ply_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/stl_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp

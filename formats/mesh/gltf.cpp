@@ -25,6 +25,7 @@
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "formats/mesh/readers.h"
+#include "formats/mesh/side_files.h"
 
 namespace svodag {
 
@@ -324,7 +325,10 @@ struct Draw {
 class GltfTriangleStream final : public TriangleStream {
  public:
   GltfTriangleStream(const MeshSource& source, const ReadOptions& options)
-      : TriangleStream(source.path), colour_(options.colour), skipBad_(options.skipBad) {
+      : TriangleStream(source.path),
+        colour_(options.colour),
+        skipBad_(options.skipBad),
+        sideFilesUnder_(options.sideFilesUnder) {
     load(source);
   }
 
@@ -357,7 +361,8 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, nullptr});
+    loader.SetFsCallbacks(
+        {&fileExists, &keepPath, &readWholeFile, &refuseWrite, &sideFilesUnder_});
     // --no-colour decodes no image.
     loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
     std::string bytes;
@@ -373,6 +378,7 @@ class GltfTriangleStream final : public TriangleStream {
       throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " + std::to_string(at) +
                       ": nested deeper than " + std::to_string(kMaxJsonDepth) +
                       " arrays and objects");
+    checkSideFiles(json, folder);
     if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
       bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
     const bool ok =
@@ -424,14 +430,42 @@ class GltfTriangleStream final : public TriangleStream {
     }
     return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, user);
   }
-  // Buffers and images by URI: regular files only (tinygltf's own would wait on a FIFO forever).
-  static bool fileExists(const std::string& path, void*) {
-    return ::access(path.c_str(), F_OK) == 0;
+  // Under --side-files-under, each buffer's and image's URI (as tinygltf
+  // decodes it) is resolved by the one check of side files, naming its index.
+  void checkSideFiles(std::string_view json, const std::string& folder) const {
+    if (sideFilesUnder_.empty()) return;
+    const auto document = nlohmann::json::parse(json, nullptr, false);
+    if (!document.is_object()) return;  // tinygltf says what is wrong with it
+    for (const char* kind : {"buffers", "images"}) {
+      const auto found = document.find(kind);
+      if (found == document.end() || !found->is_array()) continue;
+      for (size_t i = 0; i < found->size(); ++i) {
+        const auto& item = (*found)[i];
+        if (!item.is_object() || !item.contains("uri") || !item["uri"].is_string()) continue;
+        const std::string uri = item["uri"];
+        if (tinygltf::IsDataURI(uri)) continue;
+        resolveSideFile(tinygltf::dlib::urldecode(uri), folder, sideFilesUnder_,
+                        path() + ": " + std::string(kind).substr(0, std::strlen(kind) - 1) + " " +
+                            std::to_string(i));
+      }
+    }
+  }
+  // Buffers and images by URI: regular files only (tinygltf's own would wait
+  // on a FIFO forever). Under --side-files-under only those beneath it, so
+  // that tinygltf's look in the current folder finds nothing outside.
+  static bool fileExists(const std::string& path, void* sideFilesUnder) {
+    const std::string& under = *static_cast<const std::string*>(sideFilesUnder);
+    return under.empty() ? ::access(path.c_str(), F_OK) == 0 : isSideFileUnder(path, under);
   }
   static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
-                            const std::string& path, void*) {
+                            const std::string& path, void* sideFilesUnder) {
     try {
       out->clear();
+      const std::string& under = *static_cast<const std::string*>(sideFilesUnder);
+      if (!under.empty() && !isSideFileUnder(path, under)) {
+        *err = "not a regular file under the folder of side files";
+        return false;
+      }
       readFileInChunks(
           path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
       return true;
@@ -760,6 +794,7 @@ class GltfTriangleStream final : public TriangleStream {
   std::string loadWarning_;    // tinygltf's
   std::vector<bool> onPath_;   // per node: on the path being walked
   bool colour_, skipBad_;
+  std::string sideFilesUnder_;  // ReadOptions::sideFilesUnder; tinygltf's callbacks read it
   bool anyColour_ = false;
   std::vector<Draw> draws_;
   size_t draw_ = 0;

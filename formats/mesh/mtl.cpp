@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/readers.h"
+#include "formats/mesh/side_files.h"
 #include "formats/mesh/text_scan.h"
 
 namespace svodag {
@@ -36,11 +37,11 @@ int32_t MtlTextures::add(TextureRef texture) {
 }
 
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
-             MtlTextures& textures) {
+             MtlTextures& textures, const std::string& sideFilesUnder) {
   MappedFile file(MeshSource{path, std::nullopt});
   text::LineReader lines(path, text::textStart(path, file.begin(), file.end()), file.end(),
                          /*joinContinuations=*/true);
-  const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+  const std::string folder = std::filesystem::path(path).parent_path().string();
   MtlMaterial* current = nullptr;
   std::string_view line;
   while (lines.next(line)) {
@@ -99,7 +100,7 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     while (!name.empty() && text::isBlank(name.back())) name.pop_back();
     if (name.empty()) throwInputError(where + ": map_Kd without a file name");
     std::replace(name.begin(), name.end(), '\\', '/');  // exporters on Windows
-    texture.path = std::filesystem::path(name).is_absolute() ? name : (folder / name).string();
+    texture.path = resolveSideFile(name, folder, sideFilesUnder, where + ": map_Kd");
     if (::access(texture.path.c_str(), R_OK) != 0)
       throwInputError(where + ": texture " + texture.path + ": " + std::strerror(errno));
     // The image reader would wait on a FIFO forever, or read a device without end.

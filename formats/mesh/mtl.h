@@ -28,9 +28,10 @@ struct MtlTextures {
 
 // Reads the MTL at `path` into
 // `materials`, adding its textures to `textures`; a texture is resolved
-// against the MTL's folder and must be a readable regular file. Throws
-// Error(Input) naming the file and line.
+// against the MTL's folder (under `sideFilesUnder` unless it is empty:
+// side_files.h) and must be a readable regular file. Throws Error(Input)
+// naming the file and line.
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
-             MtlTextures& textures);
+             MtlTextures& textures, const std::string& sideFilesUnder);
 
 }  // namespace svodag

@@ -17,6 +17,7 @@
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/mtl.h"
 #include "formats/mesh/readers.h"
+#include "formats/mesh/side_files.h"
 #include "formats/mesh/text_scan.h"
 
 namespace svodag {
@@ -25,9 +26,10 @@ namespace {
 
 class ObjParser final : public IndexedMeshParser {
  public:
-  ObjParser(const MeshSource& source, bool colour)
+  ObjParser(const MeshSource& source, bool colour, std::string sideFilesUnder)
       : IndexedMeshParser(Indexing::FromOneOrBack),
         colour_(colour),
+        sideFilesUnder_(std::move(sideFilesUnder)),
         path_(source.path),
         file_(source),
         lines_(path_, text::textStart(path_, file_.begin(), file_.end()), file_.end(),
@@ -147,10 +149,11 @@ class ObjParser final : public IndexedMeshParser {
   }
 
   void readLibraries(const char* p, const char* end) {
-    const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
+    const std::string folder = std::filesystem::path(path_).parent_path().string();
     for (std::string_view name = text::nextWord(p, end); !name.empty();
          name = text::nextWord(p, end)) {
-      const std::string library = (folder / std::string(name)).string();
+      const std::string library =
+          resolveSideFile(name, folder, sideFilesUnder_, where() + ": mtllib");
       // OBJ files often travel without their MTL: the shape is still read, uncoloured.
       if (::access(library.c_str(), R_OK) != 0) {
         warn(where() + ": material library " + library + ": " + std::strerror(errno) +
@@ -164,7 +167,7 @@ class ObjParser final : public IndexedMeshParser {
              ": not a regular file; its materials are uncoloured");
         continue;
       }
-      if (librariesRead_.insert(library).second) readMtl(library, materials_, textures_);
+      if (librariesRead_.insert(library).second) readMtl(library, materials_, textures_, sideFilesUnder_);
     }
     material_ = nullptr;  // a library read again may have moved its materials
     if (auto found = materials_.find(materialName_); found != materials_.end())
@@ -188,6 +191,7 @@ class ObjParser final : public IndexedMeshParser {
 
  private:
   bool colour_;
+  std::string sideFilesUnder_;  // ReadOptions::sideFilesUnder
   std::vector<std::array<float, 2>> texCoords_;
   std::map<std::string, MtlMaterial> materials_;
   MtlTextures textures_;
@@ -209,12 +213,12 @@ class ObjParser final : public IndexedMeshParser {
 
 std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source,
                                               const ReadOptions& options) {
-  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour),
+  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour, options.sideFilesUnder),
                                    options);
 }
 
 TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings) {
-  ObjParser parser(MeshSource{path, std::nullopt}, /*colour=*/false);
+  ObjParser parser(MeshSource{path, std::nullopt}, /*colour=*/false, "");
   return collectIndexedMesh(parser, path, warnings);
 }
 

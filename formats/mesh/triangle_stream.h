@@ -29,6 +29,9 @@ struct ReadOptions {
   // read at all (an OBJ's MTL is not opened): what every caller that does
   // not use colour gets, so its inputs read as before colour.
   bool colour = false;
+  // Where the side files a mesh names (MTL libraries, textures, glTF buffers
+  // and images) must lie (side_files.h); empty: anywhere.
+  std::string sideFilesUnder;
 };
 
 class TriangleStream {
