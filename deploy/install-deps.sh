@@ -14,6 +14,7 @@ packages=(
   libopenimageio-dev openimageio-tools libopencv-core-dev
   libgtest-dev nlohmann-json3-dev libcli11-dev libxxhash-dev
   libmicrohttpd-dev libsqlite3-dev curl  # svodag-serve, and its tests' HTTP client
+  libarchive-dev                    # svodag-serve: uploaded zip and tar archives (service/archive.cpp)
   slurm-wlm munge                   # tests/slurm_test.sh: a one-node Slurm cluster for the array build
   libembree-dev                     # bench/trace: the triangle ray tracer the DAG is compared with
   python3 python3-yaml python3-venv time                      # time: /usr/bin/time -v for peak memory in bench/

@@ -56,6 +56,8 @@ components:
         depth: {type: integer}
         mode: {type: string}
         fill: {type: string}
+        colour: {type: boolean, description: 'the build reads the mesh''s colour (false for colour=false and for a solid fill)'}
+        colour_error: {type: integer, description: as --colour-error}
         created: {type: string, format: date-time}
         started: {type: string, format: date-time}
         finished: {type: string, format: date-time}
@@ -317,12 +319,26 @@ paths:
         ({"input": "scan.ply", "depth": 14, "mode": "conservative", "fill": "surface"}),
         or the mesh itself as the body (any other Content-Type), streamed to
         disk and limited by --max-upload, with the parameters in the query
-        string (format is required: ply, obj, stl, off or drc).
+        string (format is required: ply, obj, stl, off, drc or glb; or zip or
+        tar, an archive of a mesh and the files it names: OBJ + MTL + images,
+        glTF + buffers + images). An archive is unpacked into the job's own
+        folder, every member checked (a relative name without .. of at most
+        1024 bytes and 16 folders, a regular file or a folder: no symlink,
+        hardlink, device or FIFO; at most 1000 members; at most --max-upload
+        bytes unpacked, else 413): a refused member is a 400 naming it. Its
+        mesh is the one member with a mesh extension, or the member `mesh`
+        names (several without `mesh`: 400). A build reads no file its mesh
+        names outside that folder (an upload's) or outside --inputs: such a
+        file (absolute, with .., a symlink out, not a regular file) fails
+        the job naming the line or index that names it.
         Unknown parameters are refused. The token is checked before the body
         is read.
       security: [{bearer: []}]
       parameters:
-        - {name: format, in: query, schema: {type: string, enum: [ply, obj, stl, off, drc]}}
+        - {name: format, in: query, schema: {type: string, enum: [ply, obj, stl, off, drc, glb, zip, tar]}}
+        - {name: mesh, in: query, description: 'an archive''s member to build (zip, tar)', schema: {type: string}}
+        - {name: colour, in: query, description: 'read the mesh''s colour (docs/colour.md); a solid fill takes none', schema: {type: boolean, default: true}}
+        - {name: colour_error, in: query, description: 'bound on each colour channel''s error, sRGB codes (--colour-error); with colour only', schema: {type: integer, minimum: 0, maximum: 255, default: 0}}
         - {name: depth, in: query, schema: {type: integer, minimum: 3, maximum: 20, default: 12}}
         - {name: mode, in: query, schema: {type: string, enum: [conservative, thin, sample, exact], default: conservative}}
         - {name: fill, in: query, schema: {type: string, enum: [surface, solid], default: surface}}
@@ -338,6 +354,8 @@ paths:
                 depth: {type: integer, minimum: 3, maximum: 20, default: 12}
                 mode: {type: string, enum: [conservative, thin, sample, exact], default: conservative}
                 fill: {type: string, enum: [surface, solid], default: surface}
+                colour: {type: boolean, default: true, description: 'read the mesh''s colour; true with fill solid is a 400'}
+                colour_error: {type: integer, minimum: 0, maximum: 255, default: 0, description: as --colour-error; with colour only}
           application/octet-stream: {}
       responses:
         '202':

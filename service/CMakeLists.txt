@@ -5,8 +5,10 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(SQLite3 REQUIRED)
+find_package(LibArchive REQUIRED)  # uploaded archives of a mesh and its side files (archive.cpp)
 
 add_library(svodag_service
+  archive.cpp
   failure.cpp
   http.cpp
   paths.cpp
@@ -19,7 +21,7 @@ add_library(svodag_service
 add_library(svodag::service ALIAS svodag_service)
 target_link_libraries(svodag_service
   PUBLIC svodag::formats
-  PRIVATE PkgConfig::MICROHTTPD SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
+  PRIVATE PkgConfig::MICROHTTPD SQLite::SQLite3 LibArchive::LibArchive nlohmann_json::nlohmann_json Threads::Threads)
 
 # The browser viewer's files (service/web, service/viewer.h): copied to
 # share/svodag/web of the build tree, the place an install puts them, since

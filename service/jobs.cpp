@@ -103,9 +103,16 @@ void execute(sqlite3* db, const char* sql) {
 }
 
 std::string requestJson(const BuildRequest& r) {
-  return nlohmann::json{
-      {"input_path", r.inputPath}, {"input", r.inputName}, {"uploaded", r.uploaded},
-      {"depth", r.depth},          {"mode", r.mode},       {"fill", r.fill}}
+  return nlohmann::json{{"input_path", r.inputPath},
+                        {"input", r.inputName},
+                        {"uploaded", r.uploaded},
+                        {"upload_folder", r.uploadFolder},
+                        {"side_files_under", r.sideFilesUnder},
+                        {"depth", r.depth},
+                        {"mode", r.mode},
+                        {"fill", r.fill},
+                        {"colour", r.colour},
+                        {"colour_error", r.colourError}}
       .dump();
 }
 
@@ -118,6 +125,11 @@ BuildRequest parseRequest(const std::string& text) {
   r.depth = j.at("depth");
   r.mode = j.at("mode");
   r.fill = j.at("fill");
+  // Absent from a job queued by a server before colour options.
+  r.uploadFolder = j.value("upload_folder", "");
+  r.sideFilesUnder = j.value("side_files_under", "");
+  r.colour = j.value("colour", true);
+  r.colourError = j.value("colour_error", 0);
   return r;
 }
 
@@ -155,10 +167,18 @@ std::string errorForClients(const std::string& text, const std::string& root,
   for (size_t at = 0; !r.inputPath.empty() && (at = out.find(r.inputPath, at)) != std::string::npos;
        at += r.inputName.size())
     out.replace(at, r.inputPath.size(), r.inputName);
+  // An archive's other members as they are named in it.
+  const std::string folder = r.uploadFolder.empty() ? "" : r.uploadFolder + "/";
+  for (size_t at = 0; !folder.empty() && (at = out.find(folder, at)) != std::string::npos;)
+    out.erase(at, folder.size());
   return relativeTo(out, root);
 }
 
 }  // namespace
+
+std::string uploadOf(const BuildRequest& r) {
+  return r.uploadFolder.empty() ? r.inputPath : r.uploadFolder;
+}
 
 struct JobRunner::Database {
   sqlite3* handle = nullptr;
@@ -211,12 +231,12 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   std::vector<std::string> keep;
   for (const std::string& id : queue_)
     if (auto job = loadLocked(id); job && job->request.uploaded)
-      keep.push_back(job->request.inputPath);
+      keep.push_back(uploadOf(job->request));
   for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.uploads")) {
     const std::string path = std::filesystem::absolute(entry.path()).string();
     if (std::find(keep.begin(), keep.end(), path) == keep.end()) {
       std::error_code ignored;
-      std::filesystem::remove(entry.path(), ignored);
+      std::filesystem::remove_all(entry.path(), ignored);  // a folder unpacked, or a file
     }
   }
   // Work directories no waiting job will resume: of jobs that ended while a
@@ -309,7 +329,7 @@ bool JobRunner::cancel(const std::string& id) {
     std::erase(queue_, id);
     Statement update(db_->handle, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
-    if (job->request.uploaded) std::filesystem::remove(job->request.inputPath);
+    removeUpload(job->request);
     removeWork(id);
   } else if (job->state == JobState::Running || taken) {
     Live& live = live_[id];
@@ -367,8 +387,13 @@ void JobRunner::finish(const std::string& id, const BuildRequest& request, JobSt
   crashPoint("job-finish");  // tests kill the server here
   // Nothing resumes an ended job: its work directory and upload go.
   removeWork(id);
+  removeUpload(request);
+}
+
+void JobRunner::removeUpload(const BuildRequest& request) {
+  if (!request.uploaded) return;
   std::error_code ignored;
-  if (request.uploaded) std::filesystem::remove(request.inputPath, ignored);
+  std::filesystem::remove_all(uploadOf(request), ignored);
 }
 
 void JobRunner::run(const std::string& id) {
@@ -437,11 +462,15 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
                                    "--progress",
                                    "json",
                                    "--strict"};
-  // An uploaded OBJ's mtllib and map_Kd lines may name any file of the
-  // server (absolute, or with ..): its colour, which would read them, is
-  // off. A solid fill has no surface colour to carry.
-  const bool uploadedObj = r.uploaded && r.inputPath.ends_with(".obj");
-  if (uploadedObj || r.fill == "solid") args.push_back("--no-colour");
+  // The files the mesh names (MTL, textures, glTF buffers and images) lie
+  // under its own folder: an upload names no other file of the server.
+  if (!r.sideFilesUnder.empty()) args.insert(args.end(), {"--side-files-under", r.sideFilesUnder});
+  // A solid fill's inside voxels have no surface to take a colour from (the
+  // build refuses colour with it).
+  if (!r.colour || r.fill == "solid")
+    args.push_back("--no-colour");
+  else if (r.colourError > 0)
+    args.insert(args.end(), {"--colour-error", std::to_string(r.colourError)});
   if (config_.threadsPerBuild > 0)
     args.insert(args.end(), {"--threads", std::to_string(config_.threadsPerBuild)});
   if (!config_.memoryPerBuild.empty())

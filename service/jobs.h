@@ -34,10 +34,23 @@ struct BuildRequest {
   std::string inputPath;  // absolute: under --inputs, or the uploaded file
   std::string inputName;  // as the client gave it ("upload.ply" for uploads)
   bool uploaded = false;  // the input is ours to delete when the job ends
+  // An upload's own folder (ROOT/.uploads/upload-X.d: the mesh and, from an
+  // archive, its side files), removed with the job; empty for a job queued
+  // before uploads had folders (its upload is inputPath alone).
+  std::string uploadFolder;
+  // Where the mesh's side files must lie (svodag build --side-files-under):
+  // the upload's folder, or --inputs; empty: anywhere.
+  std::string sideFilesUnder;
   int depth = 12;
   std::string mode = "conservative";
   std::string fill = "surface";
+  bool colour = true;   // off: --no-colour (and always for a solid fill)
+  int colourError = 0;  // --colour-error, 0..255
 };
+
+// What of ROOT/.uploads a job's upload is: its folder, or (a job queued
+// before uploads had folders) its file.
+std::string uploadOf(const BuildRequest& r);
 
 struct JobStatus {
   std::string id;
@@ -121,6 +134,7 @@ class JobRunner {
   void finish(const std::string& id, const BuildRequest& request, JobState state,
               const std::string& error);
   void removeWork(const std::string& id);  // ROOT/.work/ID, if there is one
+  void removeUpload(const BuildRequest& request);  // its folder (or file), if it is an upload
   std::optional<JobStatus> loadLocked(const std::string& id);
 
   RunnerConfig config_;

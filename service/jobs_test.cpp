@@ -244,6 +244,36 @@ TEST_F(JobsTest, AStartingRunnerRemovesWhatNoWaitingJobOwns) {
   EXPECT_FALSE(fs::exists(dir + "/root/.work/0123456789abcdef"));
 }
 
+// An upload is its folder (the mesh and an archive's other members): kept
+// whole while its job waits, removed whole when it ends, and a folder no
+// job owns goes at the start.
+TEST_F(JobsTest, AnUploadFolderIsKeptWhileItsJobWaitsAndGoesWhole) {
+  const std::string folder = fs::absolute(dir + "/root/.uploads/upload-a.d").string();
+  BuildRequest upload = request();
+  upload.uploaded = true;
+  upload.uploadFolder = upload.sideFilesUnder = folder;
+  upload.inputPath = folder + "/sub/m.obj";
+  std::string waiting;
+  {
+    JobRunner jobs(config());
+    fs::create_directories(folder + "/sub");
+    std::ofstream(upload.inputPath) << "v 0 0 0\n";
+    std::ofstream(folder + "/sub/m.mtl") << "newmtl m\n";
+    waiting = *jobs.submit(upload);
+  }
+  fs::create_directories(dir + "/root/.uploads/upload-stray.d/deep");
+  std::ofstream(dir + "/root/.uploads/upload-stray.d/deep/x.obj") << "cut short";
+  JobRunner jobs(config());
+  EXPECT_TRUE(fs::exists(folder + "/sub/m.mtl"));
+  EXPECT_FALSE(fs::exists(dir + "/root/.uploads/upload-stray.d"));
+  const auto status = jobs.status(waiting);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(status->request.uploadFolder, folder);
+  EXPECT_EQ(status->request.sideFilesUnder, folder);
+  EXPECT_TRUE(jobs.cancel(waiting));
+  EXPECT_FALSE(fs::exists(folder));
+}
+
 TEST(JobStates, Names) {
   EXPECT_EQ(jobStateName(JobState::Queued), "queued");
   EXPECT_EQ(jobStateName(JobState::Running), "running");

@@ -32,6 +32,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "service/archive.h"
 #include "service/catalog.h"
 #include "service/child_output.h"
 #include "service/failure.h"
@@ -440,6 +441,8 @@ struct Server::State {
                 {"depth", j.request.depth},
                 {"mode", j.request.mode},
                 {"fill", j.request.fill},
+                {"colour", j.request.colour && j.request.fill != "solid"},
+                {"colour_error", j.request.colourError},
                 {"created", isoDate(j.created)},
                 {"url", "/v1/builds/" + j.id}};
     if (j.started > 0) out["started"] = isoDate(j.started);
@@ -716,7 +719,8 @@ struct Server::State {
 
   // Parameters from a JSON body or from the query string of an upload.
   std::optional<std::string> readParameters(const Json& j, BuildRequest& r) {
-    static const char* known[] = {"input", "depth", "mode", "fill", "format"};
+    static const char* known[] = {"input", "depth",  "mode",         "fill",
+                                  "format", "colour", "colour_error", "mesh"};
     for (const auto& [k, v] : j.items()) {
       if (std::find_if(std::begin(known), std::end(known), [&](const char* n) { return k == n; }) ==
           std::end(known))
@@ -739,6 +743,21 @@ struct Server::State {
       if (f != "surface" && f != "solid") return std::string("fill must be surface or solid");
       r.fill = f;
     }
+    if (j.contains("colour")) {
+      if (!j["colour"].is_boolean()) return std::string("colour must be true or false");
+      r.colour = j["colour"].get<bool>();
+      // The build refuses the two together: inside voxels have no surface.
+      if (r.colour && r.fill == "solid")
+        return std::string("colour is for fill surface (a solid fill's inside voxels have no "
+                           "surface to take a colour from)");
+    }
+    if (j.contains("colour_error")) {
+      if (!j["colour_error"].is_number_integer() || j["colour_error"].get<int64_t>() < 0 ||
+          j["colour_error"].get<int64_t>() > 255)
+        return std::string("colour_error must be a whole number 0..255");
+      if (!r.colour) return std::string("colour_error is for builds with colour");
+      r.colourError = j["colour_error"].get<int>();
+    }
     return std::nullopt;
   }
 
@@ -755,8 +774,10 @@ struct Server::State {
       if (j.is_discarded() || !j.is_object())
         return sendError(c, req, MHD_HTTP_BAD_REQUEST, "the body is not a JSON object");
       if (auto bad = readParameters(j, build)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, *bad);
-      if (j.contains("format"))
-        return sendError(c, req, MHD_HTTP_BAD_REQUEST, "format is for uploads");
+      if (j.contains("format") || j.contains("mesh"))
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         std::string(j.contains("format") ? "format" : "mesh") +
+                             " is for uploads");
       if (!j.contains("input") || !j["input"].is_string())
         return sendError(c, req, MHD_HTTP_BAD_REQUEST,
                          "input must be the path of a mesh under --inputs");
@@ -772,6 +793,7 @@ struct Server::State {
                          "input \"" + input + "\": " + resolved.error);
       build.inputPath = resolved.path;
       build.inputName = input;
+      build.sideFilesUnder = std::filesystem::absolute(config.inputs).string();
     } else {
       if (req.writeFailed) {
         std::filesystem::remove(req.uploadPath);
@@ -789,13 +811,19 @@ struct Server::State {
           [](void* cls, MHD_ValueKind, const char* key, const char* value) -> MHD_Result {
             auto* a = static_cast<Collect*>(cls);
             const std::string k = key, v = value ? value : "";
-            if (k == "depth") {
+            if (k == "depth" || k == "colour_error") {
               char* end = nullptr;
               const long x = std::strtol(v.c_str(), &end, 10);
               if (v.empty() || *end != 0)
-                *a->bad = "depth must be a whole number 3..20";
+                *a->bad = k == "depth" ? "depth must be a whole number 3..20"
+                                       : "colour_error must be a whole number 0..255";
               else
                 (*a->j)[k] = x;
+            } else if (k == "colour") {
+              if (v != "true" && v != "false")
+                *a->bad = "colour must be true or false";
+              else
+                (*a->j)[k] = v == "true";
             } else {
               (*a->j)[k] = v;
             }
@@ -811,22 +839,51 @@ struct Server::State {
         return fail(MHD_HTTP_BAD_REQUEST, "input is for builds from --inputs (a JSON body)");
       if (auto problem = readParameters(j, build)) return fail(MHD_HTTP_BAD_REQUEST, *problem);
       const std::string format = j.contains("format") ? j["format"].get<std::string>() : "";
+      const bool archive = format == "zip" || format == "tar";
       if (format != "ply" && format != "obj" && format != "stl" && format != "off" &&
-          format != "drc")
+          format != "drc" && format != "glb" && !archive)
         return fail(MHD_HTTP_BAD_REQUEST,
-                    "format must be ply, obj, stl, off or drc (the upload's mesh format)");
+                    "format must be ply, obj, stl, off, drc or glb (the upload's mesh format), "
+                    "or zip or tar (an archive of a mesh and the files it names)");
+      if (j.contains("mesh") && !archive)
+        return fail(MHD_HTTP_BAD_REQUEST, "mesh is for archive uploads (format zip or tar)");
       if (req.received == 0) return fail(MHD_HTTP_BAD_REQUEST, "the upload is empty");
-      // The build reads the format from the extension.
-      const std::string named = req.uploadPath + "." + format;
-      std::filesystem::rename(req.uploadPath, named);
+      // The upload's own folder: its mesh and the side files an archive brings,
+      // all the build may read (--side-files-under), removed with the job.
+      const std::string folder = req.uploadPath + ".d";
+      if (::mkdir(folder.c_str(), 0700) != 0)
+        return fail(MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
+      auto failInFolder = [&](unsigned status, const std::string& message) {
+        std::error_code ignored;
+        std::filesystem::remove_all(folder, ignored);
+        return fail(status, message);
+      };
+      std::string mesh = "upload." + format;  // the build reads the format from the extension
+      if (archive) {
+        try {
+          mesh = unpackArchive(req.uploadPath,
+                               format == "zip" ? ArchiveFormat::Zip : ArchiveFormat::Tar, folder,
+                               {.maxBytes = config.maxUploadBytes},
+                               j.contains("mesh")
+                                   ? std::optional<std::string>(j["mesh"].get<std::string>())
+                                   : std::nullopt);
+        } catch (const ArchiveRefusal& refusal) {
+          return failInFolder(unsigned(refusal.status), refusal.message);
+        }
+        std::filesystem::remove(req.uploadPath);
+      } else {
+        std::filesystem::rename(req.uploadPath, folder + "/" + mesh);
+      }
       req.uploadPath.clear();
-      build.inputPath = named;
-      build.inputName = "upload." + format;
+      build.inputPath = folder + "/" + mesh;
+      build.inputName = mesh;
       build.uploaded = true;
+      build.uploadFolder = folder;
+      build.sideFilesUnder = folder;
     }
     const std::optional<std::string> submitted = jobs.submit(build);
     if (!submitted) {
-      if (build.uploaded) std::filesystem::remove(build.inputPath);
+      if (build.uploaded) std::filesystem::remove_all(uploadOf(build));
       return queueFull(c, req);
     }
     const std::string& id = *submitted;

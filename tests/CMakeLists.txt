@@ -97,6 +97,8 @@ target_link_libraries(make_lattice_dag PRIVATE svodag::formats)
 add_test(NAME serve_attack
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply
           $<TARGET_FILE:make_lattice_dag>)
+add_test(NAME serve_colour
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_colour_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/colour)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME colour_resume_after_kill

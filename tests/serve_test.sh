@@ -193,14 +193,15 @@ a=$(curl -s "$base/v1/dags/$up/meta" | python3 -c 'import json,sys; print([l["xx
 b=$(curl -s "$base/v1/dags/$id/meta" | python3 -c 'import json,sys; print([l["xxh3"] for l in json.load(sys.stdin)["levels"]])')
 [ "$a" = "$b" ] || fail "the uploaded mesh gave other levels"
 [ -z "$(ls "$root/.uploads")" ] || fail "an upload was left behind: $(ls "$root/.uploads")"
-# An uploaded OBJ whose material library and texture name files of the
-# server: never read (its colour is off), so the build neither fails on
-# them nor reads them.
+# An uploaded OBJ whose material library names a file of the server (a
+# FIFO, which would hold the build): refused at its line, never opened
+# (its side files must lie in its own upload folder; serve_colour_test.sh).
 mkfifo "$outside/trap.mtl"
 printf 'mtllib %s\nmtllib ../../outside/trap.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' "$outside/trap.mtl" >"$work/trap.obj"
 expect 202 POST "/v1/builds?format=obj&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/trap.obj"
 trap_id=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
-wait_for "$trap_id" done
+wait_for "$trap_id" failed
+grep -q "upload.obj:1: mtllib: side file .*trap.mtl: absolute" "$work/body" || fail "the trap OBJ's error: $(cat "$work/body")"
 head -c 3000000 /dev/urandom >"$work/big.bin"
 expect 413 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/big.bin"
 json_error

@@ -1,0 +1,191 @@
+#include "service/archive.h"
+
+#include <archive.h>
+#include <archive_entry.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <memory>
+#include <set>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace svodag::service {
+
+namespace {
+
+[[noreturn]] void refuse(int status, const std::string& message) {
+  throw ArchiveRefusal{status, message};
+}
+
+// The name a client sees: control bytes shown as '?', cut at 200 bytes.
+std::string shown(std::string_view name) {
+  std::string out(name.substr(0, 200));
+  for (char& c : out)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  return out + (name.size() > 200 ? "..." : "");
+}
+
+// The components of a member's name, checked; a trailing '/' (a folder) is dropped.
+std::vector<std::string> componentsOf(const std::string& name) {
+  const std::string at = "archive member \"" + shown(name) + "\": ";
+  if (name.empty()) refuse(400, "archive member with an empty name");
+  if (name.size() > ArchiveLimits::kMaxNameBytes)
+    refuse(400,
+           at + "a name longer than " + std::to_string(ArchiveLimits::kMaxNameBytes) + " bytes");
+  if (name[0] == '/') refuse(400, at + "an absolute name");
+  std::vector<std::string> parts;
+  size_t start = 0;
+  for (;;) {
+    const size_t slash = name.find('/', start);
+    const std::string part = name.substr(start, slash - start);
+    const bool last = slash == std::string::npos;
+    if (part == "..") refuse(400, at + "a name with ..");
+    if (part.empty() && !last)  // a trailing slash ends a folder's name
+      refuse(400, at + "a name with an empty component");
+    if (part != "." && !part.empty()) parts.push_back(part);
+    if (last) break;
+    start = slash + 1;
+  }
+  for (const std::string& part : parts)
+    for (char c : part)
+      if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f || c == '\\')
+        refuse(400, at + "a name with a control byte or a backslash");
+  if (parts.size() > size_t(ArchiveLimits::kMaxDepth))
+    refuse(400, at + "more than " + std::to_string(ArchiveLimits::kMaxDepth) + " folders deep");
+  return parts;
+}
+
+bool isMeshName(std::string name) {
+  std::transform(name.begin(), name.end(), name.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
+  for (const char* ext : {".obj", ".ply", ".stl", ".off", ".drc", ".glb", ".gltf"})
+    if (name.size() > std::strlen(ext) && name.ends_with(ext)) return true;
+  return false;
+}
+
+struct ArchiveCloser {
+  void operator()(archive* a) const { archive_read_free(a); }
+};
+
+// A file descriptor closed at scope's end.
+struct Fd {
+  int fd = -1;
+  explicit Fd(int f) : fd(f) {}
+  Fd(Fd&& other) noexcept : fd(std::exchange(other.fd, -1)) {}
+  Fd(const Fd&) = delete;
+  Fd& operator=(const Fd&) = delete;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+}  // namespace
+
+std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
+                          const std::string& folder, const ArchiveLimits& limits,
+                          const std::optional<std::string>& mesh) {
+  std::unique_ptr<archive, ArchiveCloser> a(archive_read_new());
+  if (format == ArchiveFormat::Zip) {
+    archive_read_support_format_zip(a.get());
+  } else {
+    archive_read_support_format_tar(a.get());
+    archive_read_support_format_gnutar(a.get());
+    archive_read_support_filter_gzip(a.get());
+  }
+  const char* kind = format == ArchiveFormat::Zip ? "zip" : "tar";
+  if (archive_read_open_filename(a.get(), archivePath.c_str(), 1 << 16) != ARCHIVE_OK)
+    refuse(400, std::string("the upload is not a ") + kind +
+                    " archive: " + archive_error_string(a.get()));
+  Fd root{::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC)};
+  if (root.fd < 0) refuse(500, "cannot open the upload's folder");
+  std::set<std::string> files, folders;  // the names unpacked, as "a/b"
+  std::vector<std::string> meshes;
+  uint64_t members = 0, bytes = 0;
+  archive_entry* entry = nullptr;
+  for (;;) {
+    const int r = archive_read_next_header(a.get(), &entry);
+    if (r == ARCHIVE_EOF) break;
+    if (r != ARCHIVE_OK)
+      refuse(400, std::string("the ") + kind + " archive is malformed after " +
+                      std::to_string(members) + " members: " + archive_error_string(a.get()));
+    if (++members > ArchiveLimits::kMaxMembers)
+      refuse(400, "the archive has more than " + std::to_string(ArchiveLimits::kMaxMembers) +
+                      " members");
+    const char* raw = archive_entry_pathname(entry);
+    const std::string name = raw ? raw : "";
+    const std::vector<std::string> parts = componentsOf(name);
+    const std::string at = "archive member \"" + shown(name) + "\": ";
+    const mode_t type = archive_entry_filetype(entry);
+    if (parts.empty() && type == AE_IFDIR) continue;  // "./", the archive's own folder
+    if (parts.empty()) refuse(400, at + "names no file");
+    if (archive_entry_hardlink(entry)) refuse(400, at + "a hard link");
+    if (type == AE_IFLNK) refuse(400, at + "a symlink");
+    if (type != AE_IFREG && type != AE_IFDIR)
+      refuse(400, at + "not a regular file or a folder (a device, FIFO or socket)");
+    // Its folders, made as they are named (mode 0700: the server's alone).
+    int dir = root.fd;
+    std::vector<Fd> opened;
+    std::string path;
+    const size_t folderCount = type == AE_IFDIR ? parts.size() : parts.size() - 1;
+    for (size_t k = 0; k < folderCount; ++k) {
+      path += (k ? "/" : "") + parts[k];
+      if (files.count(path)) refuse(400, at + "a folder where a file is");
+      if (folders.insert(path).second && ::mkdirat(dir, parts[k].c_str(), 0700) != 0)
+        refuse(500, at + "cannot make its folder: " + std::strerror(errno));
+      const int next =
+          ::openat(dir, parts[k].c_str(), O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+      if (next < 0) refuse(500, at + "cannot open its folder: " + std::strerror(errno));
+      opened.emplace_back(next);
+      dir = next;
+    }
+    if (type == AE_IFDIR) continue;
+    path += (path.empty() ? "" : "/") + parts.back();
+    if (folders.count(path) || !files.insert(path).second)
+      refuse(400, at + "named twice in the archive");
+    Fd out{::openat(dir, parts.back().c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC,
+                    0600)};
+    if (out.fd < 0) refuse(500, at + "cannot write it: " + std::strerror(errno));
+    char buffer[1 << 16];
+    for (;;) {
+      const la_ssize_t n = archive_read_data(a.get(), buffer, sizeof buffer);
+      if (n == 0) break;
+      if (n < 0) refuse(400, at + "cannot be unpacked: " + archive_error_string(a.get()));
+      bytes += uint64_t(n);
+      if (bytes > limits.maxBytes)
+        refuse(413, at + "the archive unpacks to more than " + std::to_string(limits.maxBytes) +
+                        " bytes (--max-upload)");
+      for (const char* p = buffer; p < buffer + n;) {
+        const ssize_t w = ::write(out.fd, p, size_t(buffer + n - p));
+        if (w < 0 && errno == EINTR) continue;
+        if (w <= 0) refuse(507, at + "cannot store it (disk full?)");
+        p += w;
+      }
+    }
+    if (isMeshName(parts.back())) meshes.push_back(path);
+  }
+  if (mesh) {
+    std::string named;
+    for (const std::string& part : componentsOf(*mesh)) named += (named.empty() ? "" : "/") + part;
+    if (!files.count(named)) refuse(400, "mesh \"" + shown(*mesh) + "\" is no file of the archive");
+    return named;
+  }
+  if (meshes.empty())
+    refuse(400,
+           "the archive holds no mesh (.obj .ply .stl .off .drc .glb .gltf); its mesh names the "
+           "others");
+  if (meshes.size() > 1) {
+    std::string list;
+    for (size_t k = 0; k < meshes.size() && k < 5; ++k) list += (k ? ", " : "") + shown(meshes[k]);
+    refuse(400, "the archive holds " + std::to_string(meshes.size()) + " meshes (" + list +
+                    (meshes.size() > 5 ? ", ..." : "") + "): name the one to build with mesh=NAME");
+  }
+  return meshes.front();
+}
+
+}  // namespace svodag::service

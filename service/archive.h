@@ -1,0 +1,42 @@
+#pragma once
+// An uploaded archive (zip, or tar, plain or gzipped) of a mesh and its side
+// files, unpacked by libarchive into the job's own upload folder with every
+// member checked first: a relative name of at most kMaxNameBytes bytes,
+// kMaxDepth components and none `..` or empty; a regular file or a folder
+// (no symlink, hardlink, device or FIFO); at most kMaxMembers members, whose
+// unpacked bytes together stay within the upload limit (a member that
+// inflates past it stops there, not after). svodag-free: the build then reads
+// the folder under --side-files-under.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+namespace svodag::service {
+
+enum class ArchiveFormat { Zip, Tar };
+
+struct ArchiveLimits {
+  uint64_t maxBytes = 0;  // unpacked, all members together (--max-upload)
+  static constexpr uint64_t kMaxMembers = 1000;
+  static constexpr size_t kMaxNameBytes = 1024;
+  static constexpr int kMaxDepth = 16;
+};
+
+// What went wrong, as the client is answered: 400 (a member refused, no mesh
+// or several) or 413 (past maxBytes); the message names the member.
+struct ArchiveRefusal {
+  int status = 400;
+  std::string message;
+};
+
+// Unpacks `archive` into `folder` (existing, empty) and returns the member
+// name of the mesh: `mesh` when given (it must be a member that is a regular
+// file), else the one member whose name ends in a mesh extension (.obj .ply
+// .stl .off .drc .glb .gltf, any case); none or several are refused, the
+// several named. Throws ArchiveRefusal; what was unpacked stays in `folder`
+// for the caller to remove.
+std::string unpackArchive(const std::string& archive, ArchiveFormat format,
+                          const std::string& folder, const ArchiveLimits& limits,
+                          const std::optional<std::string>& mesh);
+
+}  // namespace svodag::service
