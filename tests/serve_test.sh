@@ -151,7 +151,7 @@ expect 401 POST /v1/builds -H "Content-Type: application/json" -d '{"input": "sc
 expect 401 POST /v1/builds -H "Authorization: Bearer wrong" -H "Content-Type: application/json" -d '{"input": "scan.ply"}'
 expect 400 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "scan.ply",'
 json_error
-expect 400 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "scan.ply", "colour": "red"}'
+expect 400 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "scan.ply", "color": "red"}'
 grep -q 'unknown parameter' "$work/body" || fail "unknown parameter not named"
 expect 400 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "scan.ply", "depth": 99}'
 expect 400 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "scan.ply", "mode": "fast"}'
