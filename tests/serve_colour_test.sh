@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # svodag-serve builds in colour, and reads no file a mesh names outside its
 # own folder (service/README.md, "Colour and side files"):
-#   - an uploaded zip of OBJ + MTL + texture builds the bytes `svodag build`
-#     makes of the same files; a .glb upload those of the .glb; colour=false
+#   - an uploaded zip (or tar) of OBJ + MTL + texture builds the bytes
+#     `svodag build` makes of the same files, a zip of glTF + .bin + PNG
+#     those of the glTF, a .glb upload those of the .glb; colour=false
 #     those of --no-colour; colour_error=N those of --colour-error N; the
 #     colour options are checked (400);
 #   - hostile archives are refused 400/413 with the member named, and leave
@@ -11,7 +12,8 @@
 #     several meshes;
 #   - side files that climb out are refused with the place that names them
 #     (job failed, its upload gone): an archive's mtllib /etc/passwd and
-#     ../../secret.mtl, a plain OBJ upload's mtllib, and an input under
+#     ../../secret.mtl, a .glb's buffer /etc/passwd, a plain OBJ upload's
+#     mtllib, and an input under
 #     --inputs whose mtllib or map_Kd leaves --inputs;
 #   - a server started again removes an unpacked folder no job owns.
 #   tests/serve_colour_test.sh SVODAG SVODAG_SERVE DATA_COLOUR_DIR
@@ -81,6 +83,8 @@ grid=(--depth 6 --progress none)
 "$svodag" build "$work/ref/LeePerrySmith.obj" "${grid[@]}" --no-colour -o "$work/plain.svdag" 2>/dev/null
 "$svodag" build "$work/ref/LeePerrySmith.obj" "${grid[@]}" --colour-error 8 -o "$work/e8.svdag" 2>/dev/null
 "$svodag" build "$work/ref/upload.glb" "${grid[@]}" -o "$work/glb.svdag" 2>/dev/null
+cp "$colour/avocado/Avocado_lite.gltf" "$colour/avocado/Avocado.bin" "$colour/avocado/Avocado_baseColor_1024.png" "$work/ref/"
+"$svodag" build "$work/ref/Avocado_lite.gltf" "${grid[@]}" -o "$work/avocado.svdag" 2>/dev/null
 cmp -s "$work/obj.svdag" "$work/plain.svdag" && fail "the reference with colour is the one without"
 
 # Archives made here: python3's zipfile and tarfile write every kind of member.
@@ -115,6 +119,15 @@ z("bomb.zip", [("m.obj", tri), ("bomb.bin", b"\0" * (8 << 20))])
 z("many.zip", [("m.obj", tri)] + [("f%d" % i, b"") for i in range(1001)])
 z("two.zip", [("a.obj", tri), ("b/c.obj", tri)])
 z("none.zip", [("readme.txt", b"no mesh")])
+avocado = os.path.join(os.path.dirname(head), "avocado")
+z("avocado.zip", [(n, open(os.path.join(avocado, n), "rb").read())
+                  for n in ("Avocado_lite.gltf", "Avocado.bin", "Avocado_baseColor_1024.png")])
+# A .glb whose buffer is a file of the server: its folder holds the .glb alone.
+import json, struct
+doc = json.dumps({"asset": {"version": "2.0"}, "buffers": [{"byteLength": 4, "uri": "/etc/passwd"}]}).encode()
+doc += b" " * (-len(doc) % 4)
+with open(os.path.join(work, "outside.glb"), "wb") as f:
+    f.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(doc)) + struct.pack("<I4s", len(doc), b"JSON") + doc)
 z("mtl-absolute.zip", [("m.obj", b"mtllib /etc/passwd\n" + tri)])
 z("mtl-climb.zip", [("sub/m.obj", b"mtllib ../../secret.mtl\n" + tri)])
 mtl_link = mtl.replace(b"map_Kd Map-COL.jpg", b"map_Kd link.jpg")
@@ -141,7 +154,15 @@ e8_job=$job
 upload "format=glb&depth=6" "$work/ref/upload.glb"
 [ "$status" = 202 ] || fail "glb: $(cat "$work/body")"
 glb_job=$job
-for j in "$zip_job" "$tar_job" "$plain_job" "$e8_job" "$glb_job"; do wait_for "$j" done; done
+upload "format=zip&depth=6" "$work/avocado.zip"
+[ "$status" = 202 ] || fail "avocado.zip: $(cat "$work/body")"
+avocado_job=$job
+for j in "$zip_job" "$tar_job" "$plain_job" "$e8_job" "$glb_job" "$avocado_job"; do wait_for "$j" done; done
+same_dag "$avocado_job" "$work/avocado.svdag"
+expect 200 GET "/v1/builds/$plain_job"
+grep -q '"colour":false' "$work/body" || fail "colour=false: the job says $(cat "$work/body")"
+expect 200 GET "/v1/builds/$e8_job"
+grep -q '"colour":true' "$work/body" && grep -q '"colour_error":8' "$work/body" || fail "colour_error=8: the job says $(cat "$work/body")"
 same_dag "$zip_job" "$work/obj.svdag"
 same_dag "$tar_job" "$work/obj.svdag"
 same_dag "$plain_job" "$work/plain.svdag"
@@ -186,6 +207,7 @@ uploads_empty "two.zip"
 # --- side files that climb out: the build fails at the line naming them ----------
 fails "format=zip&depth=5" "$work/mtl-absolute.zip" "m.obj:1: mtllib: side file /etc/passwd: absolute"
 fails "format=zip&depth=5" "$work/mtl-climb.zip" "sub/m.obj:1: mtllib: side file ../../secret.mtl: names .."
+fails "format=glb&depth=5" "$work/outside.glb" "upload.glb: buffer 0: side file /etc/passwd: absolute"
 # A plain OBJ upload: its folder holds it alone; a FIFO it names is never opened.
 mkfifo "$outside/trap.mtl"
 printf 'mtllib %s\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' "$outside/trap.mtl" >"$work/trap.obj"
@@ -211,6 +233,10 @@ expect 202 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '
 id=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
 wait_for "$id" done
 same_dag "$id" "$work/obj.svdag"
+expect 202 POST /v1/builds "${auth[@]}" -H "Content-Type: application/json" -d '{"input": "LeePerrySmith.obj", "depth": 6, "colour": false}'
+id=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
+wait_for "$id" done
+same_dag "$id" "$work/plain.svdag"
 stop_server
 
 # --- a restart removes unpacked folders no job owns ----------------------------------
