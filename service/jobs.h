@@ -133,7 +133,7 @@ class JobRunner {
   // error (as a client may see it) recorded.
   void finish(const std::string& id, const BuildRequest& request, JobState state,
               const std::string& error);
-  void removeWork(const std::string& id);  // ROOT/.work/ID, if there is one
+  void removeWork(const std::string& id);          // ROOT/.work/ID, if there is one
   void removeUpload(const BuildRequest& request);  // its folder (or file), if it is an upload
   std::optional<JobStatus> loadLocked(const std::string& id);
 

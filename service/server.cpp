@@ -719,7 +719,7 @@ struct Server::State {
 
   // Parameters from a JSON body or from the query string of an upload.
   std::optional<std::string> readParameters(const Json& j, BuildRequest& r) {
-    static const char* known[] = {"input", "depth",  "mode",         "fill",
+    static const char* known[] = {"input",  "depth",  "mode",         "fill",
                                   "format", "colour", "colour_error", "mesh"};
     for (const auto& [k, v] : j.items()) {
       if (std::find_if(std::begin(known), std::end(known), [&](const char* n) { return k == n; }) ==
@@ -748,8 +748,9 @@ struct Server::State {
       r.colour = j["colour"].get<bool>();
       // The build refuses the two together: inside voxels have no surface.
       if (r.colour && r.fill == "solid")
-        return std::string("colour is for fill surface (a solid fill's inside voxels have no "
-                           "surface to take a colour from)");
+        return std::string(
+            "colour is for fill surface (a solid fill's inside voxels have no "
+            "surface to take a colour from)");
     }
     if (j.contains("colour_error")) {
       if (!j["colour_error"].is_number_integer() || j["colour_error"].get<int64_t>() < 0 ||
@@ -776,8 +777,7 @@ struct Server::State {
       if (auto bad = readParameters(j, build)) return sendError(c, req, MHD_HTTP_BAD_REQUEST, *bad);
       if (j.contains("format") || j.contains("mesh"))
         return sendError(c, req, MHD_HTTP_BAD_REQUEST,
-                         std::string(j.contains("format") ? "format" : "mesh") +
-                             " is for uploads");
+                         std::string(j.contains("format") ? "format" : "mesh") + " is for uploads");
       if (!j.contains("input") || !j["input"].is_string())
         return sendError(c, req, MHD_HTTP_BAD_REQUEST,
                          "input must be the path of a mesh under --inputs");
@@ -861,12 +861,11 @@ struct Server::State {
       std::string mesh = "upload." + format;  // the build reads the format from the extension
       if (archive) {
         try {
-          mesh = unpackArchive(req.uploadPath,
-                               format == "zip" ? ArchiveFormat::Zip : ArchiveFormat::Tar, folder,
-                               {.maxBytes = config.maxUploadBytes},
-                               j.contains("mesh")
-                                   ? std::optional<std::string>(j["mesh"].get<std::string>())
-                                   : std::nullopt);
+          mesh = unpackArchive(
+              req.uploadPath, format == "zip" ? ArchiveFormat::Zip : ArchiveFormat::Tar, folder,
+              {.maxBytes = config.maxUploadBytes},
+              j.contains("mesh") ? std::optional<std::string>(j["mesh"].get<std::string>())
+                                 : std::nullopt);
         } catch (const ArchiveRefusal& refusal) {
           return failInFolder(unsigned(refusal.status), refusal.message);
         }

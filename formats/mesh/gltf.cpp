@@ -361,8 +361,7 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks(
-        {&fileExists, &keepPath, &readWholeFile, &refuseWrite, &sideFilesUnder_});
+    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, &sideFilesUnder_});
     // --no-colour decodes no image.
     loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
     std::string bytes;

@@ -167,7 +167,8 @@ class ObjParser final : public IndexedMeshParser {
              ": not a regular file; its materials are uncoloured");
         continue;
       }
-      if (librariesRead_.insert(library).second) readMtl(library, materials_, textures_, sideFilesUnder_);
+      if (librariesRead_.insert(library).second)
+        readMtl(library, materials_, textures_, sideFilesUnder_);
     }
     material_ = nullptr;  // a library read again may have moved its materials
     if (auto found = materials_.find(materialName_); found != materials_.end())
@@ -213,8 +214,9 @@ class ObjParser final : public IndexedMeshParser {
 
 std::unique_ptr<TriangleStream> openObjStream(const MeshSource& source,
                                               const ReadOptions& options) {
-  return makeIndexedTriangleStream(source.path, std::make_unique<ObjParser>(source, options.colour, options.sideFilesUnder),
-                                   options);
+  return makeIndexedTriangleStream(
+      source.path, std::make_unique<ObjParser>(source, options.colour, options.sideFilesUnder),
+      options);
 }
 
 TriangleMesh readObj(const std::string& path, std::vector<std::string>* warnings) {
