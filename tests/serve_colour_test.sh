@@ -8,8 +8,9 @@
 #     colour options are checked (400);
 #   - hostile archives are refused 400/413 with the member named, and leave
 #     nothing in ROOT/.uploads: ../x, /etc/passwd, a symlink, a hardlink, a
-#     FIFO, a member that inflates past --max-upload, too many members,
-#     several meshes;
+#     FIFO, a device, a member that inflates past --max-upload, too many
+#     members, names too deep, too long, with control bytes or backslashes,
+#     a name twice, no mesh or several;
 #   - side files that climb out are refused with the place that names them
 #     (job failed, its upload gone): an archive's mtllib /etc/passwd and
 #     ../../secret.mtl, a .glb's buffer /etc/passwd, a plain OBJ upload's
@@ -89,7 +90,8 @@ cmp -s "$work/obj.svdag" "$work/plain.svdag" && fail "the reference with colour 
 
 # Archives made here: python3's zipfile and tarfile write every kind of member.
 python3 - "$work" "$head" <<'PY'
-import io, os, sys, tarfile, zipfile
+import io, os, sys, tarfile, warnings, zipfile
+warnings.simplefilter("ignore")  # zipfile warns of the name written twice on purpose
 work, head = sys.argv[1], sys.argv[2]
 def z(name, members, compression=zipfile.ZIP_DEFLATED):
     with zipfile.ZipFile(os.path.join(work, name), "w", compression) as f:
@@ -119,6 +121,14 @@ z("bomb.zip", [("m.obj", tri), ("bomb.bin", b"\0" * (8 << 20))])
 z("many.zip", [("m.obj", tri)] + [("f%d" % i, b"") for i in range(1001)])
 z("two.zip", [("a.obj", tri), ("b/c.obj", tri)])
 z("none.zip", [("readme.txt", b"no mesh")])
+z("deep.zip", [("m.obj", tri), ("/".join(["d"] * 17) + "/x", b"x")])
+z("long.zip", [("m.obj", tri), ("n" * 1025, b"x")])
+z("control.zip", [("m.obj", tri), ("a\x01b", b"x")])
+z("backslash.zip", [("m.obj", tri), ("..\\x", b"x")])
+with zipfile.ZipFile(os.path.join(work, "twice.zip"), "w") as f:
+    f.writestr("m.obj", tri)
+    f.writestr("m.mtl", b"a")
+    f.writestr("m.mtl", b"b")
 avocado = os.path.join(os.path.dirname(head), "avocado")
 z("avocado.zip", [(n, open(os.path.join(avocado, n), "rb").read())
                   for n in ("Avocado_lite.gltf", "Avocado.bin", "Avocado_baseColor_1024.png")])
@@ -195,6 +205,12 @@ refused 413 "format=zip" "$work/bomb.zip" 'archive member \"bomb.bin\": the arch
 refused 400 "format=zip" "$work/many.zip" "the archive has more than 1000 members"
 refused 400 "format=zip" "$work/two.zip" "the archive holds 2 meshes (a.obj, b/c.obj): name the one to build with mesh=NAME"
 refused 400 "format=zip" "$work/none.zip" "the archive holds no mesh"
+refused 400 "format=zip" "$work/deep.zip" "more than 16 folders deep"
+refused 400 "format=zip" "$work/long.zip" "a name longer than 1024 bytes"
+refused 400 "format=zip" "$work/control.zip" 'archive member \"a?b\": a name with a control byte or a backslash'
+# libarchive reads a zip's backslashes as separators (Windows' zips), as the MTL reader does.
+refused 400 "format=zip" "$work/backslash.zip" 'archive member \"../x\": a name with ..'
+refused 400 "format=zip" "$work/twice.zip" 'archive member \"m.mtl\": named twice in the archive'
 refused 400 "format=zip&mesh=../a.obj" "$work/two.zip" 'archive member \"../a.obj\": a name with ..'
 refused 400 "format=zip" "$work/head.tar" "the upload is not a zip archive"
 refused 400 "format=tar" "$work/map-symlink.tar" 'archive member \"link.jpg\": a symlink'
