@@ -99,6 +99,7 @@ set(mesh_fuzz_sources
   ${PROJECT_SOURCE_DIR}/formats/mesh/off.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/ply.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/stl.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.cpp
@@ -117,6 +118,7 @@ set(mesh_fuzz_headers
   ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/readers.h
+  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.h
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.h
