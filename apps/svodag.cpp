@@ -87,30 +87,26 @@ int runVerify(const std::string& path) {
 }
 
 // The file's DAG again, plain or compact, with the same transform and metadata.
+// A colour file keeps its colour data sections byte for byte: they do not
+// depend on the levels' encoding (docs/format.md, section 16).
 void writeEncoded(const std::string& in, const std::string& out, const std::string& encoding,
                   int symmetry) {
   const SvdagFile file = SvdagFile::open(in);
   const SvdagContents& c = file.contents();
-  if (c.colour && encoding != "plain")
-    throw Error(ErrorKind::Usage,
-                in + ": has colour, and colour with compact levels is not written yet");
+  WriteOptions options;
   if (c.colour) {
-    // The colour values the file holds, kept exactly (coded losslessly).
-    std::vector<std::vector<Srgb8>> levels;
-    WriteOptions options;
-    for (int k = 0; k <= c.dag.depth; ++k) {
-      levels.push_back(c.colour->levelColours(k));
-      options.colourLevels.push_back(
-          {{reinterpret_cast<const uint8_t*>(levels.back().data()), levels.back().size() * 3},
-           {},
-           levels.back().size()});
-    }
+    options.colourMaxError = c.colour->maxError();
+    for (int k = 0; k <= c.dag.depth; ++k)
+      options.colourLevels.push_back({.bytes = {},
+                                      .file = {},
+                                      .cells = c.colour->cellCount(k),
+                                      .coded = c.colour->levelSection(k)});
+  }
+  if (encoding == "plain")
     writeSvdag(out, c.dag, c.transform, c.metadataJson, options);
-  } else if (encoding == "plain")
-    writeSvdag(out, c.dag, c.transform, c.metadataJson);
   else
     writeCompactSvdag(out, c.dag, symmetry == 8 ? SymmetryGroup::Reflections : SymmetryGroup::Full,
-                      c.transform, c.metadataJson);
+                      c.transform, c.metadataJson, options);
 }
 
 void printReport(const BuildOptions& build, const BuildReport& r) {

@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "core/error.h"
+#include "formats/compact_walk.h"
 
 namespace svodag {
 
@@ -81,6 +82,21 @@ uint64_t occupiedOctants(uint64_t mask) {
   mask |= mask >> 2;
   mask |= mask >> 1;
   return uint64_t(std::popcount(mask & 0x0101010101010101ULL));
+}
+
+// The rank inside a brick (the instance's mask) of the cell of octant
+// `octant` (down = 1) or of its voxel `voxel` (down = 2), after `index` cells
+// before the brick; nullopt when it is empty.
+std::optional<uint64_t> rankInBrick(uint64_t mask, int down, int octant, int voxel,
+                                    uint64_t index) {
+  if ((mask >> (8 * octant) & 0xff) == 0) return std::nullopt;
+  if (down == 1) {
+    for (int o = 0; o < octant; ++o) index += (mask >> (8 * o) & 0xff) != 0;
+    return index;
+  }
+  const int bit = 8 * octant + voxel;
+  if (!(mask >> bit & 1)) return std::nullopt;
+  return index + uint64_t(std::popcount(mask & ((uint64_t{1} << bit) - 1)));
 }
 
 // One block's coding: per channel the least value and the width of the
@@ -177,6 +193,52 @@ CellCounts countCells(const DagView& dag) {
     if (l == 0)
       for (int k = 0; k < n; ++k)
         out.totals.push_back(here[size_t(k)].empty() ? 0 : here[size_t(k)][0]);
+    below = std::move(here);
+  }
+  return out;
+}
+
+CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_t>>& levels) {
+  CellCounts out;
+  out.depth = depth;
+  const int brickLevel = depth - 2;
+  out.perLevel.resize(size_t(brickLevel));
+  const int tbits = transformBits(SymmetryGroup(levels[0][3]));
+  // below[k - (l+1)]: per node of level l+1 (by leaf index or byte offset), the cells of level k.
+  std::vector<std::vector<uint64_t>> below(3);
+  const std::span<const uint8_t> leaves = levels[size_t(brickLevel)];
+  for (size_t at = 0; at + 8 <= leaves.size(); at += 8) {
+    const uint64_t mask = readU64(leaves, at);
+    below[0].push_back(1);
+    below[1].push_back(occupiedOctants(mask));
+    below[2].push_back(uint64_t(std::popcount(mask)));
+  }
+  for (int l = brickLevel - 1; l >= 0; --l) {
+    const std::span<const uint8_t> level = levels[size_t(l)];
+    const int n = depth - l + 1;  // levels l .. depth
+    std::vector<std::vector<uint64_t>> here(
+        static_cast<size_t>(n),
+        std::vector<uint64_t>(level.size() - compact::kLevelPrefixBytes, 0));
+    std::vector<uint64_t> order;  // node offsets in stored order
+    walkCompactNodes(
+        level,
+        [&](uint64_t at, const char* why) {
+          throw Error(ErrorKind::Internal, "compact level " + std::to_string(l) +
+                                               ": node at byte " + std::to_string(at) + why);
+        },
+        [&](uint64_t at) {
+          order.push_back(at);
+          here[0][at] = 1;
+        },
+        [&](uint64_t at, uint64_t value) {
+          const uint64_t position = value >> tbits;
+          for (int k = 1; k < n; ++k) here[size_t(k)][at] += below[size_t(k - 1)][position];
+        });
+    if (l > 0)
+      for (uint64_t at : order)
+        for (int k = 2; k < n; ++k) out.perLevel[size_t(l)].push_back(here[size_t(k)][at]);
+    if (l == 0)
+      for (int k = 0; k < n; ++k) out.totals.push_back(here[size_t(k)][0]);
     below = std::move(here);
   }
   return out;
@@ -290,7 +352,9 @@ std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxErr
   return out;
 }
 
-ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8_t> directoryEntry,
+ColourAttribute ColourAttribute::parse(const DagView& dag,
+                                       const std::vector<std::span<const uint8_t>>& compactLevels,
+                                       std::span<const uint8_t> directoryEntry,
                                        const std::vector<std::span<const uint8_t>>& countSections,
                                        const std::vector<std::span<const uint8_t>>& dataSections,
                                        const std::vector<uint64_t>& dataItemCounts,
@@ -303,7 +367,8 @@ ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8
   a.encoding_ = entry.encoding;
   a.maxError_ = int(entry.maxError);
   a.bytes_ = 8 + directoryEntry.size();  // the directory section: its count words and the entry
-  const CellCounts counts = countCells(dag);
+  const CellCounts counts =
+      compactLevels.empty() ? countCells(dag) : countCompactCells(depth, compactLevels);
   a.totals_ = counts.totals;
 
   // Counts: header, widths (the least that hold each level's largest), values, zero bits.
@@ -370,16 +435,36 @@ ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8
     a.countBytes_ += s.size();
   }
 
-  // Node ranks of each interior level, from its node starts (bit w: word w starts a node).
-  for (const auto words : dag.interior) {
-    std::vector<uint64_t> starts((words.size() + 63) / 64, 0);
-    for (size_t at = 0; at < words.size(); at += 1 + size_t(std::popcount(childMaskOf(words[at]))))
-      starts[at >> 6] |= uint64_t{1} << (at & 63);
+  // Node ranks of each interior level, from its node starts (bit w: word w,
+  // or byte w of a compact level, starts a node).
+  auto addStarts = [&a](std::vector<uint64_t> starts) {
     std::vector<uint64_t> before(starts.size() + 1, 0);
     for (size_t i = 0; i < starts.size(); ++i)
       before[i + 1] = before[i] + uint64_t(std::popcount(starts[i]));
     a.startsBefore_.push_back(std::move(before));
-    a.starts_.push_back(starts);
+    a.starts_.push_back(std::move(starts));
+  };
+  if (compactLevels.empty()) {
+    for (const auto words : dag.interior) {
+      std::vector<uint64_t> starts((words.size() + 63) / 64, 0);
+      for (size_t at = 0; at < words.size();
+           at += 1 + size_t(std::popcount(childMaskOf(words[at]))))
+        starts[at >> 6] |= uint64_t{1} << (at & 63);
+      addStarts(std::move(starts));
+    }
+  } else {
+    for (int l = 0; l + 1 < int(compactLevels.size()); ++l) {
+      const auto level = compactLevels[size_t(l)];
+      std::vector<uint64_t> starts((level.size() - compact::kLevelPrefixBytes + 63) / 64, 0);
+      walkCompactNodes(
+          level, [](uint64_t, const char*) {},
+          [&](uint64_t at) { starts[at >> 6] |= uint64_t{1} << (at & 63); },
+          [](uint64_t, uint64_t) {});
+      addStarts(std::move(starts));
+      a.compact_.emplace_back(level);
+    }
+    a.compactLeaves_ = compactLevels.back();
+    a.transformBits_ = transformBits(SymmetryGroup(compactLevels[0][3]));
   }
 
   // Data: one section per level k, every block checked to be the one the values give.
@@ -472,10 +557,18 @@ ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8
   return a;
 }
 
-uint64_t ColourAttribute::nodeIndex(int level, uint32_t word) const {
+uint64_t ColourAttribute::nodeIndex(int level, uint64_t unit) const {
   const auto& starts = starts_[size_t(level)];
-  return startsBefore_[size_t(level)][word >> 6] +
-         uint64_t(std::popcount(starts[word >> 6] & ((uint64_t{1} << (word & 63)) - 1)));
+  return startsBefore_[size_t(level)][unit >> 6] +
+         uint64_t(std::popcount(starts[unit >> 6] & ((uint64_t{1} << (unit & 63)) - 1)));
+}
+
+// Count field k (>= childLevel + 2) of the node that starts at `unit` of level `childLevel`.
+uint64_t ColourAttribute::storedCount(int childLevel, uint64_t unit, int k) const {
+  const size_t field = size_t(k - childLevel - 2);
+  const uint64_t bit = nodeIndex(childLevel, unit) * countRecordBits_[size_t(childLevel)] +
+                       countFieldBits_[size_t(childLevel)][field];
+  return readBits(counts_[size_t(childLevel)], bit, countWidths_[size_t(childLevel)][field]);
 }
 
 // The cells of level k below the node `ref` references in level `childLevel`.
@@ -492,10 +585,7 @@ uint64_t ColourAttribute::countBelow(int childLevel, uint32_t ref, int k) const 
   }
   if (k == childLevel + 1)
     return uint64_t(std::popcount(childMaskOf(dag_.interior[size_t(childLevel)][ref])));
-  const size_t field = size_t(k - childLevel - 2);
-  const uint64_t bit = nodeIndex(childLevel, ref) * countRecordBits_[size_t(childLevel)] +
-                       countFieldBits_[size_t(childLevel)][field];
-  return readBits(counts_[size_t(childLevel)], bit, countWidths_[size_t(childLevel)][field]);
+  return storedCount(childLevel, ref, k);
 }
 
 std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const {
@@ -503,6 +593,7 @@ std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const 
   if (level < 0 || level > depth) return std::nullopt;
   const uint32_t size = uint32_t{1} << level;
   if (cell.x >= size || cell.y >= size || cell.z >= size) return std::nullopt;
+  if (!compact_.empty()) return compactRank(level, cell);
   auto octantAt = [&](int step) {
     const int bit = level - 1 - step;
     return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
@@ -523,16 +614,60 @@ std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const 
   }
   if (level <= brickLevel) return index;
   if (ref >= dag_.leaves.size()) return std::nullopt;
-  const uint64_t mask = dag_.leaves[ref];
-  const int octant = octantAt(brickLevel);
-  if ((mask >> (8 * octant) & 0xff) == 0) return std::nullopt;
-  if (level == brickLevel + 1) {
-    for (int o = 0; o < octant; ++o) index += (mask >> (8 * o) & 0xff) != 0;
-    return index;
+  return rankInBrick(dag_.leaves[ref], level - brickLevel, octantAt(brickLevel),
+                     level == depth ? octantAt(brickLevel + 1) : 0, index);
+}
+
+// The rank through compact references (docs/format.md, section 16): `world`
+// maps the stored node onto the instance walked, so the instance's octant o
+// is the stored node's octant world^-1(o), and the siblings before the child
+// taken are the instance's octants before it, each counted at its stored
+// octant; a brick is the stored mask moved by `world`.
+std::optional<uint64_t> ColourAttribute::compactRank(int level, VoxelCoord cell) const {
+  const int depth = dag_.depth;
+  auto octantAt = [&](int step) {
+    const int bit = level - 1 - step;
+    return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
+  };
+  const int brickLevel = depth - 2;
+  const uint64_t transformMask = (uint64_t{1} << transformBits_) - 1;
+  const uint64_t leaves = compactLeaves_.size() / 8;
+  // The cells of `level` below the child a reference names at level `child`.
+  auto below = [&](int child, uint64_t position) -> uint64_t {
+    if (level == child) return 1;
+    if (child == brickLevel) {
+      if (position >= leaves) return 0;  // rewritten in place past its level
+      const uint64_t mask = readU64(compactLeaves_, 8 * position);
+      return level == depth ? uint64_t(std::popcount(mask)) : occupiedOctants(mask);
+    }
+    if (level == child + 1)
+      return uint64_t(
+          std::popcount(CompactLevelView::childMask(compact_[size_t(child)].header(position))));
+    if (position >= compact_[size_t(child)].size()) return 0;
+    return storedCount(child, position, level);
+  };
+  uint64_t index = 0, at = 0;
+  int world = compact_[0].rootTransform();
+  for (int l = 0; l < std::min(level, brickLevel); ++l) {
+    const CompactLevelView& view = compact_[size_t(l)];
+    const uint32_t header = view.header(at);
+    const uint32_t mask = CompactLevelView::childMask(header);
+    const int inverse = inverseTransform(world);
+    const int octant = octantAt(l), stored = transformOctant(inverse, octant);
+    if (!(mask >> stored & 1)) return std::nullopt;
+    for (int o = 0; o < octant; ++o)
+      if (const int s = transformOctant(inverse, o); mask >> s & 1)
+        index += below(l + 1, view.reference(at, header, s) >> transformBits_);
+    const uint64_t ref = view.reference(at, header, stored);
+    // Past the group: only a file rewritten in place after validation gives it.
+    if ((ref & transformMask) >= uint64_t(view.group())) return std::nullopt;
+    world = composeTransforms(world, int(ref & transformMask));
+    at = ref >> transformBits_;
   }
-  const int bit = 8 * octant + octantAt(brickLevel + 1);
-  if (!(mask >> bit & 1)) return std::nullopt;
-  return index + uint64_t(std::popcount(mask & ((uint64_t{1} << bit) - 1)));
+  if (level <= brickLevel) return index;
+  if (at >= leaves) return std::nullopt;
+  return rankInBrick(transformBrick(world, readU64(compactLeaves_, 8 * at)), level - brickLevel,
+                     octantAt(brickLevel), level == depth ? octantAt(brickLevel + 1) : 0, index);
 }
 
 std::optional<Srgb8> ColourAttribute::colourAt(int level, VoxelCoord cell) const {

@@ -14,6 +14,7 @@
 
 #include "core/dag.h"
 #include "core/morton.h"
+#include "formats/compact.h"
 #include "formats/mesh/surface_colour.h"
 
 namespace svodag {
@@ -53,6 +54,11 @@ struct CellCounts {
 };
 // Bottom-up over a structurally valid plain DAG.
 CellCounts countCells(const DagView& dag);
+// The same over compact levels (docs/format.md, sections 14 and 16; root
+// first, leaves last, structurally valid): per node of each level in stored
+// order. A count is invariant under the cube transforms, so a node's counts
+// are those of every instance of it.
+CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_t>>& levels);
 
 // The bytes of the count section (kind 7) of DAG level l.
 std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level);
@@ -78,9 +84,14 @@ std::vector<uint8_t> encodeColourLevel(std::span<const Srgb8> values, int maxErr
 class ColourAttribute {
  public:
   // Validates every byte of the attribute's sections (throws Error(Format)
-  // "<name>: colour level L: <fault>" and the like) of a validated plain
-  // DAG; used by parseSvdag.
-  static ColourAttribute parse(const DagView& dag, std::span<const uint8_t> directoryEntry,
+  // "<name>: colour level L: <fault>" and the like) of a validated DAG: the
+  // plain `dag`, or when `compactLevels` is not empty the compact levels
+  // (validated; `dag` then needs only its depth), whose counts are per stored
+  // node and whose ranks go through the references' transforms (section 16).
+  // Used by parseSvdag.
+  static ColourAttribute parse(const DagView& dag,
+                               const std::vector<std::span<const uint8_t>>& compactLevels,
+                               std::span<const uint8_t> directoryEntry,
                                const std::vector<std::span<const uint8_t>>& countSections,
                                const std::vector<std::span<const uint8_t>>& dataSections,
                                const std::vector<uint64_t>& dataItemCounts,
@@ -98,9 +109,11 @@ class ColourAttribute {
   // them the count sections'.
   uint64_t bytes() const { return bytes_; }
   uint64_t countBytes() const { return countBytes_; }
-  uint64_t levelBytes(int level) const {
+  uint64_t levelBytes(int level) const { return levelSection(level).size(); }
+  // The level's data section (kind 8), validated: what `svodag convert` copies.
+  std::span<const uint8_t> levelSection(int level) const {
     checkLevel(level);
-    return data_[size_t(level)].section.size();
+    return data_[size_t(level)].section;
   }
 
   // The Morton rank of the cell at `level` (0 .. depth) with coordinates in
@@ -120,16 +133,24 @@ class ColourAttribute {
     uint64_t groups = 0;
   };
   void checkLevel(int level) const;
-  uint64_t nodeIndex(int level, uint32_t word) const;
+  uint64_t nodeIndex(int level, uint64_t unit) const;
   uint64_t countBelow(int childLevel, uint32_t ref, int k) const;
+  uint64_t storedCount(int childLevel, uint64_t unit, int k) const;
+  std::optional<uint64_t> compactRank(int level, VoxelCoord cell) const;
 
   DagView dag_;
+  // A compact file's levels (empty for a plain one): the interior levels
+  // read in place, the leaf level's masks and the transform bits B.
+  std::vector<CompactLevelView> compact_;
+  std::span<const uint8_t> compactLeaves_;
+  int transformBits_ = 0;
   uint32_t encoding_ = 0;
   int maxError_ = 0;
   uint64_t bytes_ = 0;
   uint64_t countBytes_ = 0;
   std::vector<uint64_t> totals_;
-  // Per interior level: the node starts and, per 64 words, the starts before.
+  // Per interior level: the node starts (words, or a compact level's bytes)
+  // and, per 64 of them, the starts before.
   std::vector<std::vector<uint64_t>> starts_;
   std::vector<std::vector<uint64_t>> startsBefore_;
   std::vector<std::span<const uint8_t>> counts_;  // [l], empty for l = 0

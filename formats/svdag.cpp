@@ -219,8 +219,10 @@ std::shared_ptr<const ColourAttribute> parseColour(
   }
   for (uint32_t i : dataEntry)
     data.push_back(sections[i]), items.push_back(prefix.entry(int(i)).itemCount);
+  const std::vector<std::span<const uint8_t>> noLevels;
   return std::make_shared<const ColourAttribute>(
-      ColourAttribute::parse(dag, dir.subspan(8), counts, data, items, name));
+      ColourAttribute::parse(dag, prefix.compact() ? prefix.compactLevels() : noLevels,
+                             dir.subspan(8), counts, data, items, name));
 }
 
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
@@ -406,8 +408,6 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
   if (levels[0].nodes == 0)
     throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
   const bool colour = !write.colourLevels.empty();
-  if (colour && write.symmetryGroup)
-    throw Error(ErrorKind::Usage, path + ": colour with compact levels is not written yet");
   if (colour && write.colourLevels.size() != size_t(depth) + 1)
     throw Error(ErrorKind::Internal, path + ": " + std::to_string(write.colourLevels.size()) +
                                          " colour levels for depth " + std::to_string(depth) +
@@ -430,14 +430,18 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     mapped.reserve(levels.size());
     DagView dag;
     dag.depth = depth;
+    std::vector<std::span<const uint8_t>> compactLevels;
     for (size_t l = 0; l < levels.size(); ++l) {
       const auto bytes = levelBytes(levels[l], mapped);
-      if (l + 1 < levels.size())
+      if (write.symmetryGroup)
+        compactLevels.push_back(bytes);
+      else if (l + 1 < levels.size())
         dag.interior.push_back({reinterpret_cast<const uint32_t*>(bytes.data()), bytes.size() / 4});
       else
         dag.leaves = {reinterpret_cast<const uint64_t*>(bytes.data()), bytes.size() / 8};
     }
-    cellCounts = countCells(dag);
+    // A compact level's counts are per stored node (docs/format.md, section 16).
+    cellCounts = write.symmetryGroup ? countCompactCells(depth, compactLevels) : countCells(dag);
     for (int k = 0; k <= depth; ++k)
       if (write.colourLevels[size_t(k)].cells != cellCounts.totals[size_t(k)])
         throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " gives " +
@@ -500,6 +504,12 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     } else if (kind == colourfile::kCounts) {
       const std::vector<uint8_t> bytes = encodeCounts(cellCounts, int(level));
       put(i, bytes, levels[level].nodes);
+    } else if (kind == colourfile::kData && !write.colourLevels[level].coded.empty()) {
+      const auto coded = write.colourLevels[level].coded;
+      if (coded.size() < 8 || coded[2] != write.colourMaxError)
+        throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(level) +
+                                             " is coded with another error than the file's");
+      put(i, coded, write.colourLevels[level].cells);
     } else if (kind == colourfile::kData) {
       // Coded in two passes over the values, written while coded.
       std::optional<InputFile> file;

@@ -106,9 +106,12 @@ struct LevelSource {
 // (formats/mesh/surface_colour.h's Srgb8) per cell, in memory or in a file
 // of raw triples. What the build hands the writer (docs/colour.md).
 struct ColourLevelSource {
-  std::span<const uint8_t> bytes;  // used when `file` is empty
+  std::span<const uint8_t> bytes;  // used when `file` and `coded` are empty
   std::string file;
   uint64_t cells = 0;
+  // Or the level's data section (kind 8) as a reader validated it, copied as
+  // is (`svodag convert`): its encoding and error must be the write's.
+  std::span<const uint8_t> coded;
 };
 
 // Writes a .svdag atomically from levels that the caller vouches are a

@@ -102,7 +102,8 @@ SvdagPrefix::SvdagPrefix(std::span<const uint8_t> header, uint64_t fileBytes, st
     fail("header", str(header_.sectionCount) + " sections, depth " + str(header_.depth) +
                        " needs " + str(levels + 1) + " (" + str(levels) + " levels and metadata)" +
                        (version2 ? ", or " + str(withColour) + " with colour" : ""));
-  layout_ = sectionLayout(depth(), colour_, compact());
+  compact_levels_ = version2 && !colour_;
+  layout_ = sectionLayout(depth(), colour_, compact_levels_);
   for (size_t i = 0; i < layout_.size(); ++i)
     if (isLevelKind(layout_[i].kind)) levelEntries_.push_back(int(i));
   if (fileBytes < tableEnd())
@@ -153,6 +154,12 @@ void SvdagPrefix::readTable(std::span<const uint8_t> table) {
     fail("section table", "checksum mismatch: the section table is corrupt");
   table_.resize(header_.sectionCount);
   std::memcpy(table_.data(), table.data(), table.size());
+  // A colour file's levels are all plain or all compact, as its level 0 says
+  // (entry 1); checkEntry then holds every entry to that layout.
+  if (colour_ && table_[1].kind == kCompactInteriorLevel) {
+    compact_levels_ = true;
+    layout_ = sectionLayout(depth(), true, true);
+  }
 }
 
 uint64_t SvdagPrefix::previousEnd(int index) const {
@@ -338,7 +345,7 @@ void SvdagPrefix::checkCompactPrefix(int level, std::span<const uint8_t> bytes) 
 
 void SvdagPrefix::addCompactLevel(int level, std::span<const uint8_t> section) {
   const std::string where = compactWhere(level);
-  const uint64_t items = entry(level).itemCount;
+  const uint64_t items = entry(levelEntry(level)).itemCount;
   if (level + 1 == levelCount()) {
     if (section.size() / 8 != items)
       fail(where, str(section.size() / 8) + " leaves, the table says " + str(items));
@@ -375,7 +382,7 @@ void SvdagPrefix::checkCompactReferences(int level) const {
   const std::string where = compactWhere(parent);
   const bool childIsLeaf = level + 1 == levelCount();
   const int transformBitCount = transformBits(SymmetryGroup(group_));
-  const uint64_t leaves = entry(level).itemCount;
+  const uint64_t leaves = entry(levelEntry(level)).itemCount;
   walkCompactNodes(
       compact_[size_t(parent)], [&](uint64_t, const char*) {}, [](uint64_t) {},
       [&](uint64_t at, uint64_t value) {
@@ -397,7 +404,7 @@ std::optional<SymDag> SvdagPrefix::checkWhole() {
   uint64_t voxels = 0;
   if (compact()) {
     std::vector<uint64_t> nodes;
-    for (int l = 0; l < levelCount(); ++l) nodes.push_back(entry(l).itemCount);
+    for (int l = 0; l < levelCount(); ++l) nodes.push_back(entry(levelEntry(l)).itemCount);
     reduced = parseCompact(depth(), compact_, nodes, name_);
     voxels = voxelsOf(*reduced);
   } else {

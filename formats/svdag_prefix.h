@@ -29,7 +29,7 @@ struct ExpectedSection {
   uint32_t level = 0;
 };
 // Without colour: the levels (plain, or compact), then the metadata. With
-// colour (version 2, plain levels; section 16): the directory, then per DAG
+// colour (version 2, plain or compact levels; section 16): the directory, then per DAG
 // level l its level section, its count section (1 <= l <= depth-3) and the
 // colour of the octree levels its masks give (l = 0: levels 0 and 1; the
 // leaf level: depth-1 and depth; else l+1), then the metadata. So a prefix
@@ -45,8 +45,10 @@ class SvdagPrefix {
 
   const std::string& name() const { return name_; }
   const svdag::FileHeader& header() const { return header_; }
-  // Version 2 is compact levels, or plain levels with colour (section 13).
-  bool compact() const { return header_.version == svdag::kVersionCompact && !colour_; }
+  // Version 2 is compact levels, plain levels with colour, or compact
+  // levels with colour (section 13): a colour file's level 0 entry tells
+  // which, so compact() holds once readTable has run.
+  bool compact() const { return compact_levels_; }
   bool colour() const { return colour_; }
   // The table entry of level `level` (its index, without colour) and each entry's place.
   int levelEntry(int level) const { return levelEntries_[size_t(level)]; }
@@ -107,6 +109,7 @@ class SvdagPrefix {
   std::string name_;
   uint64_t fileBytes_ = 0;
   bool colour_ = false;
+  bool compact_levels_ = false;
   std::vector<ExpectedSection> layout_;
   std::vector<int> levelEntries_;
   svdag::FileHeader header_{};

@@ -312,11 +312,6 @@ BuildReport build(const BuildOptions& options) {
     throw Error(ErrorKind::Usage, sceneName +
                                       ": has colour, which is not computed with --fill solid; "
                                       "give --no-colour");
-  // Refused before any work, not at the write after every tile.
-  if (coloured && options.symmetry != 0)
-    throw Error(ErrorKind::Usage, sceneName +
-                                      ": has colour, which compact levels do not carry yet; "
-                                      "give --no-colour or --encoding plain");
   if (tileDepth == 0)
     tileDepth = chooseTileDepth(depth, budget, threads, fill == Fill::Solid, coloured);
   if (const std::string problem = tileDepthProblem(tileDepth, depth); !problem.empty())

@@ -83,17 +83,8 @@ std::vector<uint8_t> writeColoured(const Coloured& c, int maxError) {
   return bytes;
 }
 
-struct Parsed {
-  std::vector<uint64_t> aligned;
-  SvdagContents contents;
-};
-std::unique_ptr<Parsed> parse(const std::vector<uint8_t>& bytes) {
-  auto p = std::make_unique<Parsed>();
-  p->aligned.resize((bytes.size() + 7) / 8);
-  std::memcpy(p->aligned.data(), bytes.data(), bytes.size());
-  p->contents =
-      parseSvdag({reinterpret_cast<const uint8_t*>(p->aligned.data()), bytes.size()}, "c.svdag");
-  return p;
+std::unique_ptr<testing::ParsedSvdag> parse(const std::vector<uint8_t>& bytes) {
+  return testing::parseAligned(bytes, "c.svdag");
 }
 
 // Every cell of every level, through the file's counts, against the

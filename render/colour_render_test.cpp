@@ -3,11 +3,13 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <array>
 #include <filesystem>
 
 #include "core/dag.h"
 #include "core/morton.h"
 #include "core/voxel_set.h"
+#include "formats/compact.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 #include "render/compact_trace.h"
@@ -23,8 +25,11 @@ std::string scratch(const std::string& name) {
 }
 
 // The bunny at depth 7, its cells red where x is in the lower half of the
-// grid and blue in the upper, at every level (the root red).
-std::string colouredBunny() {
+// grid and blue in the upper, at every level (the root red); with
+// `byCoordinates`, each cell's colour its coordinates (x red, y green, z
+// blue), which every cube transform changes. Written with compact levels
+// under `group` (0: plain).
+std::string colouredBunny(bool byCoordinates = false, int group = 0) {
   BuildOptions o;
   o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
   o.output = scratch("plain.svdag");
@@ -42,16 +47,23 @@ std::string colouredBunny() {
       const uint64_t cell = key >> shift;
       if (cell == last) continue;
       last = cell;
-      const bool low = k == 0 || mortonDecode(cell).x < (1u << (k - 1));
-      const uint8_t rgb[3] = {uint8_t(low ? 255 : 0), 0, uint8_t(low ? 0 : 255)};
+      const VoxelCoord v = mortonDecode(cell);
+      const bool low = k == 0 || v.x < (1u << (k - 1));
+      uint8_t rgb[3] = {uint8_t(low ? 255 : 0), 0, uint8_t(low ? 0 : 255)};
+      if (byCoordinates)
+        for (int a = 0; a < 3; ++a)
+          rgb[a] = uint8_t(k == 0 ? 128 : (std::array{v.x, v.y, v.z}[size_t(a)] * 255u >> k));
       levels[size_t(k)].insert(levels[size_t(k)].end(), rgb, rgb + 3);
     }
   }
   WriteOptions write;
   for (const auto& level : levels)
     write.colourLevels.push_back({.bytes = level, .file = "", .cells = level.size() / 3});
-  const std::string path = scratch("coloured.svdag");
-  writeSvdag(path, dag, plain.contents().transform, "{}", write);
+  const std::string path = scratch("coloured-" + std::to_string(group) + ".svdag");
+  if (group)
+    writeCompactSvdag(path, dag, SymmetryGroup(group), plain.contents().transform, "{}", write);
+  else
+    writeSvdag(path, dag, plain.contents().transform, "{}", write);
   std::filesystem::remove(o.output);
   return path;
 }
@@ -87,6 +99,34 @@ TEST(ColourRender, HitsTakeTheColourOfTheirCellFromTheFile) {
     }
   }
   std::filesystem::remove(path);
+}
+
+// A compact coloured file, traced in place and expanded, gives the plain
+// coloured file's pixels: every hit's colour found through the transforms.
+TEST(ColourRender, ACompactFileRendersThePlainFilesColours) {
+  const std::string plainPath = colouredBunny(true);
+  const SvdagFile plain = SvdagFile::open(plainPath);
+  Scene scene;
+  scene.width = 64, scene.height = 64;
+  scene.threads = 2;
+  const Image want = render(*makeFileTracer(plain.contents()), plain.contents().transform, scene);
+  int coloured = 0;
+  for (size_t p = 0; p < want.alpha.size(); ++p)
+    coloured += want.alpha[p] == 1 && want.rgb[3 * p] != want.rgb[3 * p + 1];
+  EXPECT_GT(coloured, 200);
+  for (const int group : {8, 48}) {
+    const std::string path = colouredBunny(true, group);
+    const SvdagFile file = SvdagFile::open(path);
+    ASSERT_TRUE(file.contents().colour);
+    for (const DagLayout layout : {DagLayout::InPlace, DagLayout::Tracing}) {
+      const Image got =
+          render(*makeFileTracer(file.contents(), layout), file.contents().transform, scene);
+      EXPECT_EQ(got.rgb, want.rgb) << "group " << group;
+      EXPECT_EQ(got.depth, want.depth);
+    }
+    std::filesystem::remove(path);
+  }
+  std::filesystem::remove(plainPath);
 }
 
 }  // namespace

@@ -9,6 +9,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/colour_rewrite_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_walk_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp

@@ -35,9 +35,25 @@ grep -q "has no lossless colour to compare with" "$work/err" || fail "lossy refe
 # a file without colour prints as before: no colour line
 "$svodag" stats "$corpus/valid-small.svdag" | grep -q colour && fail "stats of a file without colour names colour"
 
-# convert keeps the colour values (plain), refuses compact (not written yet)
+# convert keeps the colour bytes, plain and compact, both ways (docs/format.md, section 16)
 "$svodag" convert "$lossless" -o "$work/again.svdag" --encoding plain
 cmp "$work/again.svdag" "$lossless" || fail "convert plain changed a lossless colour file"
-[ "$(exit_of "$svodag" convert "$lossless" -o "$work/c.svdag" --encoding compact)" = 2 ] || fail "convert compact"
-[ ! -e "$work/c.svdag" ] || fail "convert compact left a file"
+for file in "$lossless" "$bounded"; do
+  for group in 8 48; do
+    "$svodag" convert "$file" -o "$work/c$group.svdag" --encoding compact --symmetry $group
+    "$svodag" convert "$work/c$group.svdag" -o "$work/back.svdag" --encoding plain
+    cmp "$work/back.svdag" "$file" || fail "plain -> compact ($group) -> plain changed $file"
+  done
+done
+# verify, info and stats of a compact colour file say what the plain one's say
+"$svodag" convert "$bounded" -o "$work/cb.svdag" --encoding compact
+"$svodag" convert "$lossless" -o "$work/cl.svdag" --encoding compact
+"$svodag" verify "$work/cb.svdag" | grep -q "minimal under 48 cube transforms, colour within 3 in [0-9]* bytes)$" ||
+  fail "verify compact: $("$svodag" verify "$work/cb.svdag")"
+"$svodag" info "$work/cb.svdag" | grep -q "^colour      each channel within 3, " || fail "info compact"
+"$svodag" stats "$work/cb.svdag" --colour-reference "$work/cl.svdag" >"$work/stats"
+grep -qx "colour against the lossless file: max error 3, PSNR 46.65 dB" "$work/stats" ||
+  fail "stats compact against compact: $(tail -3 "$work/stats")"
+"$svodag" stats "$work/cb.svdag" --colour-reference "$lossless" | grep -qx "colour against the lossless file: max error 3, PSNR 46.65 dB" ||
+  fail "stats compact against plain"
 echo "colour_file_test: ok"

@@ -57,6 +57,28 @@ done
 finished "$svodag" merge --work "$dir/plan" -o "$dir/merged.svdag" --keep-work || fail "the merge failed"
 same_colours "$dir/plan" "plan, tile, merge"
 
+# Compact levels keep the colour (docs/format.md, section 16): the build
+# gives the bytes of the plain build converted, after a kill in the compact
+# stage or in the write too, and so does merge --encoding compact; converted
+# back, the plain file's bytes.
+"$svodag" convert "$dir/reference.svdag" -o "$dir/convert-48.svdag" --encoding compact
+"$svodag" convert "$dir/reference.svdag" -o "$dir/convert-8.svdag" --encoding compact --symmetry 8
+"$svodag" convert "$dir/convert-48.svdag" -o "$dir/back.svdag" --encoding plain
+cmp -s "$dir/back.svdag" "$dir/reference.svdag" || fail "plain -> compact -> plain changed the bytes"
+"$svodag" build "$mesh" "${grid[@]}" --encoding compact -o "$dir/c.svdag" --work "$dir/c.work" 2>/dev/null
+cmp -s "$dir/c.svdag" "$dir/convert-48.svdag" || fail "build --encoding compact: not the bytes of convert"
+for point in compact-level:2 write-section:5; do
+  rm -rf "$dir/c.work" "$dir/c.svdag"
+  code=0
+  SVODAG_CRASH_AT=$point "$svodag" build "$mesh" "${grid[@]}" --encoding compact -o "$dir/c.svdag" --work "$dir/c.work" 2>/dev/null || code=$?
+  [ $code -eq 137 ] || fail "compact $point: expected the build to be killed (137), it exited $code"
+  "$svodag" build "$mesh" "${grid[@]}" --encoding compact -o "$dir/c.svdag" --work "$dir/c.work" 2>/dev/null ||
+    fail "compact $point: the rerun failed"
+  cmp -s "$dir/c.svdag" "$dir/convert-48.svdag" || fail "compact $point: the resumed build differs from convert's"
+done
+"$svodag" merge --work "$dir/plan" -o "$dir/merged-c.svdag" --encoding compact --symmetry 8 --keep-work 2>/dev/null
+cmp -s "$dir/merged-c.svdag" "$dir/convert-8.svdag" || fail "plan/tile/merge --encoding compact differs"
+
 # --no-colour: the file of a build without colour, and no colour levels.
 "$svodag" build "$mesh" "${grid[@]}" --no-colour -o "$dir/plain.svdag" --work "$dir/plain.work" --keep-work 2>/dev/null ||
   fail "--no-colour failed"

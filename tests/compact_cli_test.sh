@@ -63,15 +63,16 @@ PY
 grep -q "bad.svdag: " "$work/err" || fail "the error does not name the file"
 [ "$(exit_of "$svodag" convert "$work/bad.svdag" -o "$work/y.svdag" --encoding plain)" -eq 4 ] || fail "convert of a damaged file"
 [ ! -e "$work/y.svdag" ] || fail "a damaged input left an output"
-# A mesh with colour: compact levels do not carry it yet, so the build is
-# refused once the scan has found the colour, before any tile, and
-# --no-colour builds.
+# A mesh with colour: the compact build keeps it (docs/format.md, section
+# 16), the bytes of the plain build converted; --no-colour builds without.
 coloured=$(dirname "$0")/data/avocado_lite.ply
-[ "$(exit_of "$svodag" build "$coloured" -o "$work/c.svdag" --depth 6 --encoding compact --work "$work/c.work")" -eq 2 ] ||
-  fail "a coloured compact build was not refused with exit 2: $(cat "$work/err")"
-grep -q "has colour, which compact levels do not carry yet" "$work/err" || fail "its message: $(cat "$work/err")"
-[ ! -e "$work/c.svdag" ] || fail "the refused build wrote an output"
-[ -z "$(ls -A "$work/c.work/tiles")" ] || fail "the refused build built tiles"
-"$svodag" build "$coloured" -o "$work/c.svdag" --depth 6 --encoding compact --no-colour --progress none 2>/dev/null ||
+"$svodag" build "$coloured" -o "$work/cp.svdag" --depth 6 --progress none 2>/dev/null
+"$svodag" convert "$work/cp.svdag" -o "$work/cc-convert.svdag" --encoding compact
+"$svodag" build "$coloured" -o "$work/c.svdag" --depth 6 --encoding compact --progress none 2>/dev/null ||
+  fail "the coloured compact build failed"
+cmp -s "$work/c.svdag" "$work/cc-convert.svdag" || fail "the coloured compact build is not convert's bytes"
+"$svodag" verify "$work/c.svdag" | grep -q "cube transforms, colour lossless in" || fail "the compact build has no colour"
+"$svodag" build "$coloured" -o "$work/n.svdag" --depth 6 --encoding compact --no-colour --progress none 2>/dev/null ||
   fail "--no-colour did not build the compact file"
+"$svodag" verify "$work/n.svdag" | grep -q colour && fail "--no-colour wrote colour"
 echo "compact_cli_test: ok"

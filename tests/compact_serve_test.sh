@@ -20,6 +20,9 @@ mkdir "$work/root"
 # A file with colour (bounded error 4): /meta lists the attribute.
 "$svodag" build "$(dirname "$0")/data/avocado_lite.ply" -o "$work/root/avocado.svdag" --depth 7 \
   --colour-error 4 --progress none
+# The same with compact levels: /meta and the preview from the compact levels
+# in place (the expansion's crash point is armed), still in colour.
+"$svodag" convert "$work/root/avocado.svdag" -o "$work/root/cavocado.svdag" --encoding compact
 
 SVODAG_CRASH_AT=svdag-expand-compact:1 start_server --root "$work/root"
 expect 200 GET /v1/dags
@@ -56,19 +59,23 @@ kill -0 "$pid" 2>/dev/null || fail "the server is gone"
 # The voxels the file's header counts are those of the plain file.
 plain_voxels=$("$svodag" info "$work/plain.svdag" | sed -n 's/^voxels *//p')
 grep -Eq "\"voxels\":$plain_voxels[,}]" "$work/body" || fail "the voxel count differs from the plain file's"
-expect 200 GET /v1/dags/avocado/meta
-python3 - "$work/body" <<'PY' || fail "the colour attribute is not in /meta: $(cat "$work/body")"
+for id in avocado cavocado; do
+expect 200 GET /v1/dags/$id/meta
+python3 - "$work/body" "$id" <<'PY' || fail "the colour attribute is not in /meta of $id: $(cat "$work/body")"
 import json, sys
-attributes = json.load(open(sys.argv[1]))["attributes"]
+meta = json.load(open(sys.argv[1]))
+attributes = meta["attributes"]
 assert len(attributes) == 1, attributes
 a = attributes[0]
 assert (a["name"], a["type"], a["encoding"], a["max_error"]) == ("colour", "rgb8", "bounded-error", 4), a
 assert a["bytes"] > 0, a
+assert meta["header"]["encoding"] == ("compact" if sys.argv[2] == "cavocado" else "plain"), meta["header"]
 PY
 # Its preview is in colour: green is the largest channel of most of the
 # avocado's pixels, and of none shaded in the default (warm grey) albedo.
-expect 200 GET "/v1/dags/avocado/preview.png?width=64&height=64"
-/usr/bin/python3 - "$work/body" <<'PY' || fail "the preview of a coloured DAG is not in colour"
+expect 200 GET "/v1/dags/$id/preview.png?width=64&height=64"
+cp "$work/body" "$work/$id.png"
+/usr/bin/python3 - "$work/body" <<'PY' || fail "the preview of coloured DAG $id is not in colour"
 import sys
 from PIL import Image
 image = Image.open(sys.argv[1]).convert("RGB")
@@ -78,5 +85,7 @@ hit = [p for p in pixels if p != background]
 green = [p for p in hit if p[1] > p[0] and p[1] > p[2]]
 assert len(hit) > 200 and len(green) > 0.5 * len(hit), (len(hit), len(green))
 PY
+done
+cmp -s "$work/avocado.png" "$work/cavocado.png" || fail "the compact file's preview differs from the plain file's"
 stop_server
 echo "$name: ok"

@@ -112,3 +112,19 @@ def test_a_damaged_colour_section_is_an_error_naming_the_fault(
     assert str(path) in str(e.value) and e.value.exit_code == 4
     with pytest.raises(svodag.Error, match=fault):  # a full load checks the colour, as svodag verify
         svodag.open(path).load()
+
+
+def test_a_compact_colour_file_has_the_colours_of_the_plain_file(files, cli, tmp_path):
+    """Compact levels with colour (docs/format.md, section 16): the same colours
+    of the same voxels, looked up through the references' transforms."""
+    for name in ("lossless", "error4"):
+        plain = svodag.open(files[name])
+        for group in ("8", "48"):
+            path = str(tmp_path / f"{name}-{group}.svdag")
+            run(cli, "convert", files[name], "-o", path, "--encoding", "compact", "--symmetry", group)
+            dag = svodag.open(path)
+            assert dag.has_colour and dag.encoding == "compact", (name, group)
+            assert dag.colour_error == plain.colour_error
+            for level in range(1, DEPTH + 1):
+                assert np.array_equal(dag.voxels(level), plain.voxels(level)), (name, group, level)
+                assert np.array_equal(dag.colours(level), plain.colours(level)), (name, group, level)

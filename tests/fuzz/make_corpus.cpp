@@ -544,6 +544,34 @@ int main(int argc, char** argv) {
         "attribute directory: colour has type 2");
     add("bad-colour-directory-count.svdag", editItem<uint32_t>(c, 0, 0, [](uint32_t& v) { v = 2; }),
         "attribute directory: names 2 attributes");
+    // Colour with compact levels (the same colours; counts per stored node,
+    // ranks through the transforms): the layout of the plain colour file,
+    // kinds 4 and 5 for the levels.
+    options.colourMaxError = 0;
+    const std::filesystem::path compactColour = dir / "valid-colour-compact-48.svdag";
+    writeCompactSvdag(compactColour.string(), dag.view(), SymmetryGroup::Full,
+                      WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata, options);
+    const Bytes cc = readFile(compactColour.string());
+    add("valid-colour-compact-48.svdag", cc, "");
+    options.colourMaxError = 3;
+    const std::filesystem::path compactBounded = dir / "valid-colour-compact-8-bounded.svdag";
+    writeCompactSvdag(compactBounded.string(), dag.view(), SymmetryGroup::Reflections,
+                      WorldTransform{{-1.5, 0.0, 2.25}, 0.125}, metadata, options);
+    add("valid-colour-compact-8-bounded.svdag", readFile(compactBounded.string()), "");
+    add("bad-colour-compact-counts-value.svdag",
+        editItem<uint8_t>(cc, 5, 16, [](uint8_t& b) { b ^= 1; }),
+        "colour counts of level 1: node 0: count of level 3 cells is");
+    add("bad-colour-compact-transform.svdag",
+        editItem<uint8_t>(cc, 1, 10, [](uint8_t& b) { b ^= 1; }), "compact DAG: not canonical");
+    {
+      Bytes b = editEntry(cc, 5, [](SectionEntry& e) { e.kind = 8, e.level = 2; });
+      add("bad-colour-compact-section-order.svdag",
+          editEntry(b, 6, [](SectionEntry& e) { e.kind = 7, e.level = 1; }),
+          "section 5 (colour counts of level 1): kind 8 level 2 where kind 7 level 1 is expected");
+    }
+    add("bad-colour-compact-plain-level.svdag",
+        editEntry(cc, 7, [](SectionEntry& e) { e.kind = 1; }),
+        "section 7 (interior level 2): kind 1 level 2 where kind 4 level 2 is expected");
     add("bad-colour-counts-first-level.svdag",
         editItem<uint32_t>(c, 8, 0, [](uint32_t& v) { v = 9; }),
         "colour counts of level 2: header names levels 9");

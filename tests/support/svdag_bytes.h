@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,22 @@ namespace svodag::testing {
 inline std::vector<uint8_t> readBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), {}};
+}
+
+// `bytes` parsed from an aligned copy, which the contents view.
+struct ParsedSvdag {
+  std::vector<uint64_t> aligned;
+  SvdagContents contents;
+};
+inline std::unique_ptr<ParsedSvdag> parseAligned(const std::vector<uint8_t>& bytes,
+                                                 const std::string& name,
+                                                 bool expandCompact = true) {
+  auto p = std::make_unique<ParsedSvdag>();
+  p->aligned.resize((bytes.size() + 7) / 8);
+  std::memcpy(p->aligned.data(), bytes.data(), bytes.size());
+  p->contents = parseSvdag({reinterpret_cast<const uint8_t*>(p->aligned.data()), bytes.size()},
+                           name, expandCompact);
+  return p;
 }
 
 // The reader's message for `bytes` as "test.svdag", "" when it accepts them;
