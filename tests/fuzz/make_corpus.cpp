@@ -561,8 +561,23 @@ int main(int argc, char** argv) {
     add("bad-colour-compact-counts-value.svdag",
         editItem<uint8_t>(cc, 5, 16, [](uint8_t& b) { b ^= 1; }),
         "colour counts of level 1: node 0: count of level 3 cells is");
-    add("bad-colour-compact-transform.svdag",
-        editItem<uint8_t>(cc, 1, 10, [](uint8_t& b) { b ^= 1; }), "compact DAG: not canonical");
+    {
+      // The root's first reference given another transform: counts cannot
+      // tell (a transform keeps them), the canonical form must. Some
+      // transforms give another valid file; the first that does not is kept.
+      const size_t root = entryOf(cc, 1).offset + compact::kLevelPrefixBytes;
+      const int header = cc[root] | cc[root + 1] << 8;
+      int code = 0;
+      for (int o = 0; o < 8 && !code; ++o) code = header >> (2 * o) & 3;
+      const int bits = std::min<int>(cc[entryOf(cc, 1).offset + size_t(code) - 1], 6);
+      for (int t = 0; t < std::min(48, 1 << bits); ++t) {
+        Bytes b = editItem<uint8_t>(cc, 1, 10,
+                                    [&](uint8_t& v) { v = uint8_t((v & ~((1 << bits) - 1)) | t); });
+        if (parseMessage(b, "x").find("canonical") == std::string::npos) continue;
+        add("bad-colour-compact-transform.svdag", b, "canonical");
+        break;
+      }
+    }
     {
       Bytes b = editEntry(cc, 5, [](SectionEntry& e) { e.kind = 8, e.level = 2; });
       add("bad-colour-compact-section-order.svdag",
