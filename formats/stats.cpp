@@ -135,8 +135,16 @@ std::optional<ColourStats> colourStats(const SvdagContents& file, const SvdagCon
   if (reference) {
     if (!reference->colour || reference->colour->maxError() != 0)
       throw Error(ErrorKind::Usage, referenceName + ": has no lossless colour to compare with");
-    if (reference->levelChecksums != file.levelChecksums)
-      throw Error(ErrorKind::Usage, referenceName + ": holds other voxels than the file");
+    // The same voxels: the same level sections in the same encoding, else
+    // the same canonical plain DAG (a compact file's expanded one).
+    const auto sameWords = [](auto a, auto b) { return std::ranges::equal(a, b); };
+    const bool same =
+        reference->symmetryGroup == file.symmetryGroup
+            ? reference->levelChecksums == file.levelChecksums
+            : reference->dag.depth == file.dag.depth &&
+                  std::ranges::equal(reference->dag.interior, file.dag.interior, sameWords) &&
+                  sameWords(reference->dag.leaves, file.dag.leaves) && !file.dag.leaves.empty();
+    if (!same) throw Error(ErrorKind::Usage, referenceName + ": holds other voxels than the file");
     out.compared = true;
     out.against = compareColours(c, *reference->colour);
   }

@@ -40,8 +40,8 @@ grep -q "has no lossless colour to compare with" "$work/err" || fail "lossy refe
 cmp "$work/again.svdag" "$lossless" || fail "convert plain changed a lossless colour file"
 for file in "$lossless" "$bounded"; do
   for group in 8 48; do
-    "$svodag" convert "$file" -o "$work/c$group.svdag" --encoding compact --symmetry $group
-    "$svodag" convert "$work/c$group.svdag" -o "$work/back.svdag" --encoding plain
+    "$svodag" convert "$file" -o "$work/c$group.svdag" --encoding compact --symmetry $group -f
+    "$svodag" convert "$work/c$group.svdag" -o "$work/back.svdag" --encoding plain -f
     cmp "$work/back.svdag" "$file" || fail "plain -> compact ($group) -> plain changed $file"
   done
 done
