@@ -137,6 +137,18 @@ void expectSameLookups(const ColourAttribute& plain, const ColourAttribute& comp
   }
 }
 
+// The worked example of docs/format.md, section 16, "Ranks through compact levels".
+TEST(CompactColour, TheFormatsWorkedExampleHolds) {
+  // T = 4 (the mirror in z): stored octants 0, 3, 5 are the instance's 4, 7, 1.
+  EXPECT_EQ(transformOctant(4, 0), 4);
+  EXPECT_EQ(transformOctant(4, 3), 7);
+  EXPECT_EQ(transformOctant(4, 5), 1);
+  EXPECT_EQ(transformOctant(inverseTransform(4), 4), 0);
+  // T = 1 (the mirror in x): brick bits {0, 8} are the instance's {9, 1}.
+  EXPECT_EQ(transformBrick(1, uint64_t{1} << 0 | uint64_t{1} << 8),
+            uint64_t{1} << 9 | uint64_t{1} << 1);
+}
+
 TEST(CompactColour, EveryCellHasThePlainFilesRankAndColourUnderBothGroups) {
   for (const int depth : {6, 8}) {
     const Coloured c = colouredOf(depth, 7 + uint64_t(depth));
