@@ -204,7 +204,7 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
   const int brickLevel = depth - 2;
   out.perLevel.resize(size_t(brickLevel));
   const int tbits = transformBits(SymmetryGroup(levels[0][3]));
-  // below[k - (l+1)]: per node of level l+1 (by leaf index or byte offset), the cells of level k.
+  // below[k - (l+1)]: per node of level l+1 in stored order, the cells of level k.
   std::vector<std::vector<uint64_t>> below(3);
   const std::span<const uint8_t> leaves = levels[size_t(brickLevel)];
   for (size_t at = 0; at + 8 <= leaves.size(); at += 8) {
@@ -213,33 +213,51 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
     below[1].push_back(occupiedOctants(mask));
     below[2].push_back(uint64_t(std::popcount(mask)));
   }
+  // Of the level below, when interior: bit b set when its byte b starts a
+  // node, and per 64 bytes the starts before (a reference's offset to its index).
+  std::vector<uint64_t> starts, startsBefore;
+  const auto fault = [](uint64_t at, const char* why) {
+    throw Error(ErrorKind::Internal,
+                "compact colour counts: node at byte " + std::to_string(at) + why);
+  };
   for (int l = brickLevel - 1; l >= 0; --l) {
     const std::span<const uint8_t> level = levels[size_t(l)];
-    const int n = depth - l + 1;  // levels l .. depth
-    std::vector<std::vector<uint64_t>> here(
-        static_cast<size_t>(n),
-        std::vector<uint64_t>(level.size() - compact::kLevelPrefixBytes, 0));
-    std::vector<uint64_t> order;  // node offsets in stored order
+    const bool childIsLeaf = l + 1 == brickLevel;
+    const auto childIndex = [&](uint64_t position) {
+      if (childIsLeaf) return position;
+      return startsBefore[position >> 6] +
+             uint64_t(
+                 std::popcount(starts[position >> 6] & ((uint64_t{1} << (position & 63)) - 1)));
+    };
+    std::vector<uint64_t> here0, levelStarts((level.size() - compact::kLevelPrefixBytes + 63) / 64);
     walkCompactNodes(
-        level,
-        [&](uint64_t at, const char* why) {
-          throw Error(ErrorKind::Internal, "compact level " + std::to_string(l) +
-                                               ": node at byte " + std::to_string(at) + why);
-        },
+        level, fault,
         [&](uint64_t at) {
-          order.push_back(at);
-          here[0][at] = 1;
+          levelStarts[at >> 6] |= uint64_t{1} << (at & 63);
+          here0.push_back(1);
         },
-        [&](uint64_t at, uint64_t value) {
-          const uint64_t position = value >> tbits;
-          for (int k = 1; k < n; ++k) here[size_t(k)][at] += below[size_t(k - 1)][position];
+        [](uint64_t, uint64_t) {});
+    const int n = depth - l + 1;  // levels l .. depth
+    std::vector<std::vector<uint64_t>> here(static_cast<size_t>(n),
+                                            std::vector<uint64_t>(here0.size(), 0));
+    here[0] = std::move(here0);
+    uint64_t node = ~uint64_t{0};
+    walkCompactNodes(
+        level, fault, [&](uint64_t) { ++node; },
+        [&](uint64_t, uint64_t value) {
+          const uint64_t child = childIndex(value >> tbits);
+          for (int k = 1; k < n; ++k) here[size_t(k)][node] += below[size_t(k - 1)][child];
         });
     if (l > 0)
-      for (uint64_t at : order)
-        for (int k = 2; k < n; ++k) out.perLevel[size_t(l)].push_back(here[size_t(k)][at]);
+      for (uint64_t i = 0; i < here[0].size(); ++i)
+        for (int k = 2; k < n; ++k) out.perLevel[size_t(l)].push_back(here[size_t(k)][i]);
     if (l == 0)
       for (int k = 0; k < n; ++k) out.totals.push_back(here[size_t(k)][0]);
     below = std::move(here);
+    starts = std::move(levelStarts);
+    startsBefore.assign(starts.size() + 1, 0);
+    for (size_t w = 0; w < starts.size(); ++w)
+      startsBefore[w + 1] = startsBefore[w] + uint64_t(std::popcount(starts[w]));
   }
   return out;
 }
