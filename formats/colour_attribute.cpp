@@ -690,7 +690,9 @@ std::optional<uint64_t> ColourAttribute::compactRank(int level, VoxelCoord cell)
 
 std::optional<Srgb8> ColourAttribute::colourAt(int level, VoxelCoord cell) const {
   const std::optional<uint64_t> r = rank(level, cell);
-  if (!r) return std::nullopt;
+  // Past the level's cells only when the file was rewritten in place after
+  // validation (counts or references changed): no colour, never a fault.
+  if (!r || *r >= totals_[size_t(level)]) return std::nullopt;
   return value(level, *r);
 }
 

@@ -77,5 +77,33 @@ TEST(ColourRewrite, LookupsStayInsideTheSectionsWhenTheFileIsRewrittenInPlace) {
   }
 }
 
+// The same for compact levels: every section but the metadata filled, so
+// the walk meets headers, references, transforms and counts it never validated.
+TEST(ColourRewrite, CompactLookupsStayInsideTheSectionsWhenTheFileIsRewrittenInPlace) {
+  for (const char* name :
+       {"valid-colour-compact-48.svdag", "valid-colour-compact-8-bounded.svdag"}) {
+    const std::vector<uint8_t> bytes =
+        testing::readBytes(std::string(SVODAG_SOURCE_DIR) + "/tests/corpus/svdag/" + name);
+    ASSERT_FALSE(bytes.empty()) << name;
+    for (const uint8_t fill : {uint8_t{0xff}, uint8_t{0x7f}, uint8_t{0x00}, uint8_t{0x55}}) {
+      SCOPED_TRACE(std::string(name) + " " + std::to_string(int(fill)));
+      std::vector<uint64_t> words((bytes.size() + 7) / 8);
+      std::memcpy(words.data(), bytes.data(), bytes.size());
+      const SvdagContents contents = parseSvdag(
+          {reinterpret_cast<const uint8_t*>(words.data()), bytes.size()}, "test.svdag", false);
+      ASSERT_TRUE(contents.colour);
+      ASSERT_FALSE(contents.compactLevels.empty());
+      const SvdagContents expanded =
+          parseSvdag({reinterpret_cast<const uint8_t*>(words.data()), bytes.size()}, "test.svdag");
+      const std::vector<uint64_t> keys = voxelKeys(decodeDag(expanded.dag));
+      const std::vector<SectionEntry> table = tableOf(words);
+      for (size_t i = 0; i + 1 < table.size(); ++i)
+        std::memset(reinterpret_cast<uint8_t*>(words.data()) + table[i].offset, fill,
+                    table[i].length);
+      lookUpEverything(*contents.colour, keys);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace svodag
