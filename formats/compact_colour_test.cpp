@@ -318,5 +318,29 @@ TEST(CompactColour, AHostileFileIsRefusedNamingThePlaceAndTheFault) {
             "expected (the directory, then each level with its colour, then metadata)");
 }
 
+// Every byte flipped is refused (the checksums); resealed, every bit of a
+// count section is refused by the counts recomputed from the reduced DAG.
+TEST(CompactColour, EveryFlipAndEveryResealedCountBitIsRefused) {
+  const Coloured c = colouredOf(5, 2);
+  const std::vector<uint8_t> good = write(c, 48, 0);
+  testing::expectEveryFlipRefused(good);
+  const std::vector<SectionEntry> table = tableOf(good);
+  int counts = 0;
+  for (const SectionEntry& e : table) {
+    if (e.kind != colourfile::kCounts) continue;
+    ++counts;
+    for (uint64_t bit = 0; bit < 8 * e.length; ++bit) {
+      std::vector<uint8_t> b = good;
+      b[e.offset + bit / 8] ^= uint8_t(1u << (bit % 8));
+      seal(b, table, true);
+      const std::string fault = refusal(b);
+      EXPECT_EQ(fault.rfind("c.svdag: colour counts of level " + std::to_string(e.level) + ": ", 0),
+                0u)
+          << "bit " << bit << ": " << fault;
+    }
+  }
+  EXPECT_EQ(counts, 2);
+}
+
 }  // namespace
 }  // namespace svodag
