@@ -1,5 +1,6 @@
 #include "pipeline/octree_colours.h"
 
+#include <array>
 #include <bit>
 
 #include "core/error.h"
@@ -7,7 +8,16 @@
 
 namespace svodag {
 
-uint8_t linear16ToSrgb8(uint16_t value) { return linearToSrgb8(float(value / 65535.0)); }
+uint8_t linear16ToSrgb8(uint16_t value) {
+  // Every 16-bit value's code, made once: a pow per channel per cell was a
+  // fifth of a coloured build's time.
+  static const std::array<uint8_t, 65536> table = [] {
+    std::array<uint8_t, 65536> t{};
+    for (size_t i = 0; i < t.size(); ++i) t[i] = linearToSrgb8(float(double(i) / 65535.0));
+    return t;
+  }();
+  return table[value];
+}
 
 VoxelLinearColours voxelColoursOf(const VoxelSet& set, const std::vector<ColourSum>& sums) {
   VoxelLinearColours out;

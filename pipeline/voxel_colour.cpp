@@ -8,129 +8,49 @@
 
 namespace svodag {
 
-namespace {
-
-// Texture samples per edge of a piece's triangle at most: beyond, a coarser
-// level of the texture stands for the texels between the samples.
-constexpr int kMaxSamplesPerEdge = 16;
-
-}  // namespace
-
-TriangleColour::TriangleColour(const Vec3 v[3], const SurfaceColour& colour,
-                               const std::vector<Texture>& textures)
-    : v0_(v[0]), e1_(sub(v[1], v[0])), e2_(sub(v[2], v[0])), colour_(colour) {
+TriangleColour::TriangleColour(const Vec3 v[3], const Vec3& n, int c, const SurfaceColour& colour,
+                               const std::vector<Texture>& textures) {
   if (colour.texture >= 0 && size_t(colour.texture) < textures.size())
     texture_ = &textures[size_t(colour.texture)];
-  // Barycentrics in the projection where the triangle is largest.
-  const Vec3 n = cross(e1_, e2_);
-  const int c = std::abs(n[0]) >= std::abs(n[1]) && std::abs(n[0]) >= std::abs(n[2]) ? 0
-                : std::abs(n[1]) >= std::abs(n[2])                                   ? 1
-                                                                                     : 2;
-  u_ = (c + 1) % 3, w_ = (c + 2) % 3;
-  det_ = e1_[u_] * e2_[w_] - e1_[w_] * e2_[u_];
-}
-
-inline std::array<double, 3> TriangleColour::barycentric(const Vec3& x) const {
-  if (det_ == 0) return {1.0 / 3, 1.0 / 3, 1.0 / 3};
-  const double du = x[u_] - v0_[u_], dw = x[w_] - v0_[w_];
-  const double b1 = std::clamp((du * e2_[w_] - dw * e2_[u_]) / det_, 0.0, 1.0);
-  const double b2 = std::clamp((e1_[u_] * dw - e1_[w_] * du) / det_, 0.0, 1.0 - b1);
-  return {1 - b1 - b2, b1, b2};
-}
-
-inline LinearRgb TriangleColour::colourAt(const std::array<double, 3>& b, double level) const {
-  LinearRgb c{};
+  const int a = (c + 1) % 3, b = (c + 2) % 3;
+  const Vec3 e1 = sub(v[1], v[0]), e2 = sub(v[2], v[0]);
+  // The projection's determinant is n[c] (e1 x e2 along c); barycentrics are
+  // affine in (x_a, x_b), and so is every quantity interpolated by them.
+  const double det = n[c];
+  auto affine = [&](int q, double q0, double q1, double q2) {
+    const double d1 = q1 - q0, d2 = q2 - q0;
+    slopeA_[q] = (d1 * e2[b] - d2 * e1[b]) / det;
+    slopeB_[q] = (d2 * e1[a] - d1 * e2[a]) / det;
+    base_[q] = q0 - slopeA_[q] * v[0][a] - slopeB_[q] * v[0][b];
+  };
   for (int k = 0; k < 3; ++k)
-    c[size_t(k)] = float(b[0] * colour_.corner[0][size_t(k)] + b[1] * colour_.corner[1][size_t(k)] +
-                         b[2] * colour_.corner[2][size_t(k)]);
-  if (!texture_) return c;
-  const double u = b[0] * colour_.uv[0][0] + b[1] * colour_.uv[1][0] + b[2] * colour_.uv[2][0];
-  const double v = b[0] * colour_.uv[0][1] + b[1] * colour_.uv[1][1] + b[2] * colour_.uv[2][1];
-  const LinearRgb t = texture_->sample(u, v, level);
-  return {c[0] * t[0], c[1] * t[1], c[2] * t[2]};
+    affine(k, colour.corner[0][size_t(k)], colour.corner[1][size_t(k)],
+           colour.corner[2][size_t(k)]);
+  for (int q = 3; q < 5; ++q)
+    affine(q, colour.uv[0][q - 3], colour.uv[1][q - 3], colour.uv[2][q - 3]);
+  if (!texture_) return;
+  // The texels one voxel step along a and along b covers; the longer sets the level.
+  const double alongA = std::hypot(slopeA_[3] * texture_->width(), slopeA_[4] * texture_->height());
+  const double alongB = std::hypot(slopeB_[3] * texture_->width(), slopeB_[4] * texture_->height());
+  const double span = std::max(alongA, alongB);
+  level_ = span > 1 && std::isfinite(span) ? std::log2(span) : 0.0;
 }
 
-LinearRgb TriangleColour::at(const Vec3& x, double level) const {
-  return colourAt(barycentric(x), level);
-}
-
-inline std::array<double, 2> TriangleColour::texelsBetween(const std::array<double, 3>& ba,
-                                                           const std::array<double, 3>& bb) const {
-  double du = 0, dv = 0;
+std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
+  double rgb[3];
+  for (int k = 0; k < 3; ++k) rgb[k] = base_[k] + slopeA_[k] * xa + slopeB_[k] * xb;
+  if (texture_) {
+    double u = base_[3] + slopeA_[3] * xa + slopeB_[3] * xb,
+           v = base_[4] + slopeA_[4] * xa + slopeB_[4] * xb;
+    if (!std::isfinite(u) || !std::isfinite(v)) u = v = 0;  // a sliver's slopes overflowed
+    const LinearRgb t = texture_->sample(u, v, level_);
+    for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
+  }
+  std::array<uint64_t, 3> out;
+  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its call.
   for (int k = 0; k < 3; ++k)
-    du += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][0],
-        dv += (ba[size_t(k)] - bb[size_t(k)]) * colour_.uv[size_t(k)][1];
-  return {du * texture_->width(), dv * texture_->height()};
-}
-
-namespace {
-
-// max(hypot(e[0]), hypot(e[1]), hypot(e[2])) with one hypot where one edge
-// is clearly the longest: its square then exceeds the others' by far more
-// than hypot's error (under an ulp) and the squares' roundings, so its
-// hypot is the largest; near ties (and infinities) take all three.
-double longestEdge(const std::array<double, 2> e[3]) {
-  double square[3];
-  int longest = 0;
-  for (int i = 0; i < 3; ++i) {
-    square[i] = e[i][0] * e[i][0] + e[i][1] * e[i][1];
-    if (square[i] > square[longest]) longest = i;
-  }
-  bool clear = true;
-  for (int i = 0; i < 3; ++i)
-    if (i != longest && !(square[longest] > square[i] * (1 + 1e-9))) clear = false;
-  if (clear) return std::hypot(e[longest][0], e[longest][1]);
-  return std::max(
-      {std::hypot(e[0][0], e[0][1]), std::hypot(e[1][0], e[1][1]), std::hypot(e[2][0], e[2][1])});
-}
-
-}  // namespace
-
-inline void TriangleColour::integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2,
-                                              double area, std::array<double, 3>& integral) const {
-  if (!texture_) {
-    // The colour is linear over the triangle: exact at the centroid.
-    const LinearRgb c = colourAt(barycentric(scale(add(add(p0, p1), p2), 1.0 / 3)), 0);
-    for (int k = 0; k < 3; ++k) integral[size_t(k)] += area * c[size_t(k)];
-    return;
-  }
-  // Its longest edge in texels sets the samples (n per edge, n^2 in all) and
-  // the level, whose texels are about as far apart as the samples.
-  const std::array<double, 3> b0 = barycentric(p0), b1 = barycentric(p1), b2 = barycentric(p2);
-  const std::array<double, 2> edges[3] = {texelsBetween(b0, b1), texelsBetween(b1, b2),
-                                          texelsBetween(b2, b0)};
-  const double longest = longestEdge(edges);
-  const int n = int(std::clamp(std::ceil(longest), 1.0, double(kMaxSamplesPerEdge)));
-  // log2(longest / n) <= 0 when longest <= n: level 0 without the logarithm.
-  const double level = longest <= n ? 0.0 : std::max(0.0, std::log2(longest / n));
-  // The centroids of the n^2 equal triangles of the barycentric grid.
-  const Vec3 a = scale(sub(p1, p0), 1.0 / n), b = scale(sub(p2, p0), 1.0 / n);
-  std::array<double, 3> sum{};
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; i + j < n; ++j)
-      for (int up = 0; up < (i + j + 1 < n ? 2 : 1); ++up) {
-        const double ci = i + (up ? 2.0 / 3 : 1.0 / 3), cj = j + (up ? 2.0 / 3 : 1.0 / 3);
-        const LinearRgb c = colourAt(barycentric(add(p0, add(scale(a, ci), scale(b, cj)))), level);
-        for (int k = 0; k < 3; ++k) sum[size_t(k)] += c[size_t(k)];
-      }
-  for (int k = 0; k < 3; ++k) integral[size_t(k)] += area * sum[size_t(k)] / double(n * n);
-}
-
-void TriangleColour::integrate(const Vec3* p, int count, double& area,
-                               std::array<double, 3>& integral) const {
-  area = 0;
-  integral = {0, 0, 0};
-  for (int i = 1; i + 1 < count; ++i) {
-    const double a = 0.5 * length(cross(sub(p[i], p[0]), sub(p[i + 1], p[0])));
-    if (!(a > 0)) continue;
-    area += a;
-    integrateTriangle(p[0], p[i], p[i + 1], a, integral);
-  }
-  if (area > 0 || count == 0) return;
-  Vec3 mean{0, 0, 0};
-  for (int i = 0; i < count; ++i) mean = add(mean, p[i]);
-  const LinearRgb c = colourAt(barycentric(scale(mean, 1.0 / count)), 0);
-  integral = {c[0], c[1], c[2]};
+    out[size_t(k)] = uint64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5);
+  return out;
 }
 
 ColourSums::ColourSums(int depth) : depth_(depth) {

@@ -1,10 +1,11 @@
 #pragma once
 // The colour of a voxel (docs/colour.md): the area-weighted mean, in linear
-// light, of the coloured surface inside the voxel's closed cube. The
-// voxelizer clips each coloured triangle to each cell (Voxelizer::add with
-// colours); this file integrates the colour over one such piece and sums
-// the pieces per voxel in integers, so that the sums do not depend on the
-// order of the triangles, the threads or the tiles.
+// light, of the coloured surface inside the voxel's closed cube, each
+// triangle's part in a cell taken with one colour sample. The voxelizer walks
+// each coloured triangle's columns (Voxelizer::add with colours); this file
+// gives the triangle's colour at a point and sums the parts per voxel in
+// integers, so that the sums do not depend on the order of the triangles,
+// the threads or the tiles.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -24,7 +25,7 @@ namespace svodag {
 // A voxel's summed pieces: `weight` in units of 2^-20 voxel^2 (plus one per
 // piece, so a voxel that the surface only touches along an edge or at a point
 // still gets the mean of those contacts), `rgb` the weights times the pieces'
-// mean linear colours in units of 1/65535.
+// linear colours in units of 1/65535.
 struct ColourSum {
   uint64_t key = 0;  // the voxel's Morton key
   uint64_t weight = 0;
@@ -34,35 +35,29 @@ struct ColourSum {
 
 inline constexpr double kColourAreaUnit = 0x1p-20;
 
-// One coloured triangle in voxel units.
+// One coloured triangle in voxel units, seen along axis c (its normal's
+// largest): its colour and texture coordinates are affine in the projected
+// coordinates (x_a, x_b), a = (c + 1) % 3, b = (c + 2) % 3.
 class TriangleColour {
  public:
-  TriangleColour(const Vec3 v[3], const SurfaceColour& colour,
+  // `n` the triangle's normal, n[c] != 0.
+  TriangleColour(const Vec3 v[3], const Vec3& n, int c, const SurfaceColour& colour,
                  const std::vector<Texture>& textures);
 
-  // The piece p[0..count) (a convex polygon in the triangle's plane, inside
-  // the triangle): its area in voxel^2 and its colour integrated over it
-  // (the colour at its vertices' mean when it has no area).
-  void integrate(const Vec3* p, int count, double& area, std::array<double, 3>& integral) const;
-
-  // The colour at a point of the triangle, the texture read on `level`.
-  LinearRgb at(const Vec3& x, double level) const;
+  // The colour of the triangle's point over (x_a, x_b), in units of 1/65535
+  // (rounded, clamped to [0, 65535]); a texture is read on the level whose
+  // texels are as large as a voxel's step along the triangle
+  // (barycentrics outside [0, 1] a rounding beyond an edge extrapolate).
+  std::array<uint64_t, 3> at(double xa, double xb) const;
 
  private:
-  // Inlined into integrate (the per-piece path; `at` is for callers outside).
-  [[gnu::always_inline]] std::array<double, 3> barycentric(const Vec3& x) const;
-  [[gnu::always_inline]] LinearRgb colourAt(const std::array<double, 3>& b, double level) const;
-  // The texture coordinates' difference between two points, in texels.
-  [[gnu::always_inline]] std::array<double, 2> texelsBetween(const std::array<double, 3>& ba,
-                                                             const std::array<double, 3>& bb) const;
-  [[gnu::always_inline]] void integrateTriangle(const Vec3& p0, const Vec3& p1, const Vec3& p2,
-                                                double area, std::array<double, 3>& integral) const;
-
-  Vec3 v0_, e1_, e2_;
-  int u_ = 0, w_ = 1;  // the two axes the triangle is projected onto for barycentrics
-  double det_ = 0;     // of that projection; 0 for a triangle without area there
-  SurfaceColour colour_;
+  // Channels 0-2 the colour (or the texture's factor), 3-4 the texture's (u, v):
+  // base + slopeA x_a + slopeB x_b.
+  double base_[5], slopeA_[5], slopeB_[5];
   const Texture* texture_ = nullptr;
+  // log2 of the texels one voxel step along a or b spans (the longer); 0 where
+  // a texel is larger than the voxel.
+  double level_ = 0;
 };
 
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
@@ -78,13 +73,10 @@ class ColourSums {
   // Keys of a grid of 2^depth voxels per axis (they choose the buckets).
   explicit ColourSums(int depth = kMaxDepth);
 
-  void add(uint64_t voxelKey, double area, const std::array<double, 3>& integral) {
-    const uint64_t weight = uint64_t(std::llround(area / kColourAreaUnit)) + 1;
-    uint64_t rgb[3];
-    for (int k = 0; k < 3; ++k) {
-      const double mean = area > 0 ? integral[size_t(k)] / area : integral[size_t(k)];
-      rgb[k] = weight * uint64_t(std::llround(std::clamp(mean, 0.0, 1.0) * 65535));
-    }
+  // Adds a piece of `weight` (ColourSum's units) and colour `rgb` (1/65535) to a voxel.
+  void add(uint64_t voxelKey, uint64_t weight, const std::array<uint64_t, 3>& rgbOfPiece) {
+    const uint64_t rgb[3] = {weight * rgbOfPiece[0], weight * rgbOfPiece[1],
+                             weight * rgbOfPiece[2]};
     if (cache_.empty()) allocate();  // only a colour pass pays for the cache and buckets
     const uint64_t brick = brickKeyOfVoxel(voxelKey);
     Line& line = cache_[brick & (kCacheLines - 1)];

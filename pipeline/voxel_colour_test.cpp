@@ -28,22 +28,38 @@ struct ColouredMesh {
 const WorldTransform kIdentity{{0, 0, 0}, 1.0};
 
 // Random triangles in a grid of `size` voxels, of about `span` voxels each.
-ColouredMesh randomMesh(uint32_t seed, int count, double size, double span, bool textured) {
+// Well shaped (`wellShaped`): corners at radius `span` about the centre, a
+// third of a turn apart (give or take a tenth), in a random plane.
+// Texture coordinates over `uvSpan` (from -0.25), that many times the texture.
+ColouredMesh randomMesh(uint32_t seed, int count, double size, double span, bool textured,
+                        bool wellShaped = false, double uvSpan = 1.5) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> where(0.5, size - 0.5), offset(-span, span), unit(0, 1);
   ColouredMesh mesh;
   for (int t = 0; t < count; ++t) {
     Triangle tri;
     const Vec3 centre{where(rng), where(rng), where(rng)};
+    if (wellShaped) {
+      const Vec3 d{offset(rng), offset(rng), offset(rng)}, e{offset(rng), offset(rng), offset(rng)};
+      const Vec3 x = normalize(d), y = normalize(sub(e, scale(x, dot(e, x))));
+      for (int k = 0; k < 3; ++k) {
+        const double angle = 2 * M_PI * (k / 3.0 + 0.1 * (unit(rng) - 0.5));
+        const Vec3 p =
+            add(centre, scale(add(scale(x, std::cos(angle)), scale(y, std::sin(angle))), span));
+        for (int a = 0; a < 3; ++a) tri.v[size_t(k)][a] = std::clamp(p[a], 0.0, size);
+      }
+    }
     for (auto& p : tri.v)
-      for (int a = 0; a < 3; ++a) p[a] = std::clamp(centre[a] + offset(rng), 0.0, size);
+      for (int a = 0; a < 3 && !wellShaped; ++a)
+        p[a] = std::clamp(centre[a] + offset(rng), 0.0, size);
     SurfaceColour c;
     c.coloured = true;
     for (auto& corner : c.corner)
       for (float& x : corner) x = float(textured ? 0.5 + 0.5 * unit(rng) : unit(rng));
     if (textured) {
       c.texture = 0;
-      for (auto& uv : c.uv) uv = {float(unit(rng) * 1.5 - 0.25), float(unit(rng) * 1.5 - 0.25)};
+      for (auto& uv : c.uv)
+        uv = {float(unit(rng) * uvSpan - 0.25), float(unit(rng) * uvSpan - 0.25)};
     }
     mesh.triangles.push_back(tri);
     mesh.colours.push_back(c);
@@ -120,9 +136,17 @@ std::map<uint64_t, OracleVoxel> oracle(const ColouredMesh& mesh, int64_t size,
   std::map<uint64_t, OracleVoxel> voxels;
   for (size_t i = 0; i < mesh.triangles.size(); ++i) {
     const Triangle& t = mesh.triangles[i];
-    for (int64_t x = 0; x < size; ++x)
-      for (int64_t y = 0; y < size; ++y)
-        for (int64_t z = 0; z < size; ++z) {
+    // The cells of the triangle's bounding box (every other cell misses it).
+    int64_t lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::max<int64_t>(
+          0, int64_t(std::floor(std::min({t.v[0][a], t.v[1][a], t.v[2][a]}))) - 1);
+      hi[a] = std::min<int64_t>(size - 1,
+                                int64_t(std::floor(std::max({t.v[0][a], t.v[1][a], t.v[2][a]}))));
+    }
+    for (int64_t x = lo[0]; x <= hi[0]; ++x)
+      for (int64_t y = lo[1]; y <= hi[1]; ++y)
+        for (int64_t z = lo[2]; z <= hi[2]; ++z) {
           const std::vector<Vec3> piece = clipToCube({t.v[0], t.v[1], t.v[2]}, {x, y, z});
           if (piece.size() < 3) continue;
           OracleVoxel& out = voxels[mortonEncode({uint32_t(x), uint32_t(y), uint32_t(z)})];
@@ -204,25 +228,43 @@ double largestError(const std::vector<ColourSum>& sums,
 }  // namespace
 
 TEST(VoxelColour, VertexColoursMatchTheOracle) {
-  // Bound: the colour is linear over each piece, so only the 16-bit means and
-  // the weights' units (2^-20 voxel^2, one more per piece) separate the two:
-  // 1e-4 of full scale on voxels with 1e-3 voxel^2 of surface or more.
-  const ColouredMesh mesh = randomMesh(7, 40, 8, 2.5, false);
-  const double error = largestError(voxelizerSums(mesh, 3, {}), oracle(mesh, 8, nullptr, 4), 1e-3);
-  EXPECT_LT(error, 1e-4);
+  // Bound: each cell's part of a triangle is exact where the triangle covers
+  // part of the column (its colour at the part's centroid: exact for linear
+  // colour), its area exact over a whole column, its colour there at the
+  // point of the middle of the cell's heights (about the part's centroid);
+  // so the error is a fraction of the colour's change across a voxel. Random
+  // corner colours over well-shaped triangles of radius 2.5 voxels (a colour
+  // change of up to about 0.3 a voxel): 0.04 of full scale; of radius 12:
+  // 0.025; on voxels with 1e-3 voxel^2 of surface or more.
+  struct Case {
+    double radius;
+    int depth;
+    double bound;
+  };
+  for (const Case& c : {Case{2.5, 3, 0.04}, Case{12, 6, 0.025}}) {
+    const int64_t size = int64_t{1} << c.depth;
+    const ColouredMesh mesh = randomMesh(7, 40, double(size), c.radius, false, true);
+    const double error =
+        largestError(voxelizerSums(mesh, c.depth, {}), oracle(mesh, size, nullptr, 4), 1e-3);
+    EXPECT_LT(error, c.bound) << "radius " << c.radius;
+  }
 }
 
 TEST(VoxelColour, TexturedColoursMatchTheOracle) {
-  // Bound: the texture is read on the level whose texels are as far apart as
-  // the samples (at most 16 per edge of a piece's triangle), against the
-  // oracle's texels at 48 samples per edge: 0.02 of full scale (5 in 8-bit
-  // linear units) on this smooth 64 x 32 texture, triangles of a few voxels
-  // spanning up to 96 texels.
+  // Bound: one texture sample per cell (per column where the cell has the
+  // whole square), read on the level whose texels are as large as a voxel's
+  // step along the triangle, against the oracle's texels at 16 samples per
+  // edge of each exact piece. Where a voxel spans at most about a texel (the
+  // head scan's 1024^2 texture from depth 10 on): 0.03 of full scale (8 of
+  // 255 in linear units) on this smooth 64 x 32 texture, triangles of radius
+  // 24 voxels over up to 32 texels. With many texels in a voxel the sample
+  // is the pyramid's box mean, not the piece's own mean: 0.2-0.3 at 4-20
+  // texels a voxel on this texture (docs/colour.md).
   const std::vector<Texture> textures{smoothTexture()};
-  const ColouredMesh mesh = randomMesh(11, 30, 8, 2.5, true);
+  const ColouredMesh mesh = randomMesh(11, 12, 64, 24, true, true, 0.5);
   const double error =
-      largestError(voxelizerSums(mesh, 3, textures), oracle(mesh, 8, &textures[0], 48), 1e-3);
-  EXPECT_LT(error, 0.02);
+      largestError(voxelizerSums(mesh, 6, textures), oracle(mesh, 64, &textures[0], 16), 1e-3);
+  EXPECT_LT(error, 0.03);
 }
 
 TEST(VoxelColour, SumsDoNotDependOnOrderTilesOrThreads) {
@@ -237,11 +279,11 @@ TEST(VoxelColour, SumsDoNotDependOnOrderTilesOrThreads) {
   }
 }
 
-TEST(VoxelColour, TheSampleScansKeepTheirSumsExactly) {
-  // Digests (colourSumsDigest) of each scan's sums made at 4b702dd, before
-  // the colour pass was made faster: the pieces' arithmetic is the same, so
-  // not one bit of any voxel's sums may change; on one thread and on two
-  // shares of alternate triangles in 8 windows.
+TEST(VoxelColour, TheSampleScansKeepTheirSums) {
+  // Digests (colourSumsDigest) of each scan's sums, made when the colour
+  // became one sample per cell of each column (before: the exact pieces,
+  // whose digests these replace): any change to a voxel's sums shows; on
+  // one thread and on two shares of alternate triangles in 8 windows.
   const std::string root = std::string(SVODAG_SOURCE_DIR) + "/data/colour/";
   struct Case {
     std::string mesh;
@@ -250,12 +292,12 @@ TEST(VoxelColour, TheSampleScansKeepTheirSumsExactly) {
     uint64_t digest;
   };
   const Case cases[] = {
-      {"lee-perry-smith/LeePerrySmith.obj", 8, 185279, 0xae5bb1f3aa386418ULL},
+      {"lee-perry-smith/LeePerrySmith.obj", 8, 185279, 0x16313d720bb46264ULL},
       // Depth 10: 3 M voxels, more than a compaction of the buckets waits for.
-      {"lee-perry-smith/LeePerrySmith.ply", 10, 2972482, 0xe5fc0ffad5436824ULL},
-      {"avocado/Avocado_lite.obj", 8, 130767, 0xefc3b0c8c1d71294ULL},
-      {"avocado/Avocado_lite.ply", 8, 130767, 0x20eab99d996b9358ULL},
-      {"avocado/Avocado_lite.gltf", 6, 8116, 0x46ffc0511b52d0c7ULL},
+      {"lee-perry-smith/LeePerrySmith.ply", 10, 2972485, 0xdf23a91202ac5e8fULL},
+      {"avocado/Avocado_lite.obj", 8, 130767, 0x82f2f24c4984b88bULL},
+      {"avocado/Avocado_lite.ply", 8, 130767, 0x81c083c72b433b8dULL},
+      {"avocado/Avocado_lite.gltf", 6, 8116, 0x13d24139880961e4ULL},
   };
   for (const Case& c : cases) {
     const WholeColouredMesh mesh = readWholeColouredMesh(root + c.mesh);

@@ -356,7 +356,6 @@ int64_t cellOfHeight(double t, int normalSign, int64_t gridSize) {
 // four clipping planes adds at most one vertex; in double, a sliver's
 // rounded vertices may zigzag across a plane, and a clip emits at most two
 // vertices per edge: 3 * 2^4 is room for any input.
-// The colour's pieces take two more planes (the cell's along the column): 48 * 2^2.
 template <int Capacity>
 struct PolygonOf {
   Vec3 p[Capacity];
@@ -530,54 +529,187 @@ void Voxelizer::add(std::span<const Triangle> triangles, std::span<const Surface
   }
 }
 
-// The triangle clipped to each cell of the window it meets: slabs along x,
-// then y, then the cells along z, the order fixed so that a piece does not
-// depend on the window. Closed cells: a piece on a shared face counts in both.
+namespace {
+
+// A convex polygon in the plane (x_a, x_b) of a triangle's projection: three
+// vertices, clipped by at most six lines (a row's, a column's, a cell's
+// heights); a rounded clip emits at most two vertices per edge: 3 * 2^6.
+struct Polygon2 {
+  double p[192][2];
+  int size = 0;
+};
+
+// The part of `in` with lo <= ka x_a + kb x_b <= hi (Sutherland-Hodgman,
+// twice; closed: a polygon touching a bound keeps its points on it).
+void clipBetween(const Polygon2& in, double ka, double kb, double lo, double hi, Polygon2& out) {
+  Polygon2 half;
+  auto clip = [ka, kb](const Polygon2& from, Polygon2& to, double bound, double side) {
+    to.size = 0;
+    if (from.size == 0) return;
+    auto value = [&](const double* x) { return ka * x[0] + kb * x[1]; };
+    double vp = value(from.p[0]);
+    for (int i = 0; i < from.size; ++i) {
+      const double* p = from.p[i];
+      const double* q = from.p[i + 1 < from.size ? i + 1 : 0];
+      const double vq = value(q);
+      if (side * (vp - bound) >= 0) to.p[to.size][0] = p[0], to.p[to.size][1] = p[1], ++to.size;
+      if ((side * (vp - bound) < 0) != (side * (vq - bound) < 0)) {
+        const double t = std::clamp((bound - vp) / (vq - vp), 0.0, 1.0);
+        double* x = to.p[to.size++];
+        for (int k = 0; k < 2; ++k) x[k] = p[k] + t * (q[k] - p[k]);
+      }
+      vp = vq;
+    }
+  };
+  clip(in, half, lo, 1.0);
+  clip(half, out, hi, -1.0);
+}
+
+// A polygon's area and centroid (its vertices' mean where it has no area),
+// the shoelace taken about `origin` (small numbers: no cancellation).
+void measure(const Polygon2& poly, double originA, double originB, double& area, double& xa,
+             double& xb) {
+  double twice = 0, sa = 0, sb = 0, ma = 0, mb = 0;
+  for (int i = 0; i < poly.size; ++i) {
+    const double* p = poly.p[i];
+    const double* q = poly.p[i + 1 < poly.size ? i + 1 : 0];
+    const double pu = p[0] - originA, pw = p[1] - originB;
+    const double qu = q[0] - originA, qw = q[1] - originB;
+    const double cross2 = pu * qw - qu * pw;
+    twice += cross2, sa += (pu + qu) * cross2, sb += (pw + qw) * cross2;
+    ma += pu, mb += pw;
+  }
+  area = 0.5 * std::abs(twice);
+  const bool flat = !(std::abs(twice) > 1e-12);
+  xa = originA + (flat ? ma / poly.size : sa / (3 * twice));
+  xb = originB + (flat ? mb / poly.size : sb / (3 * twice));
+}
+
+// The fraction of a unit square on which p u + q w (u, w in [0, 1], p >= q >= 0)
+// is at most x: the distribution of a plane's height over a column.
+double squareBelow(double x, double p, double q) {
+  if (x <= 0) return 0;
+  if (x >= p + q) return 1;
+  if (q == 0) return x / p;
+  if (x <= q) return x * x / (2 * p * q);
+  if (x <= p) return (x - q / 2) / p;
+  const double y = p + q - x;
+  return 1 - y * y / (2 * p * q);
+}
+
+// A piece's weight (ColourSum's units) from its area in voxel^2.
+uint64_t colourWeight(double area) { return uint64_t(area / kColourAreaUnit + 0.5) + 1; }
+
+}  // namespace
+
+// Column by column along the triangle's dominant axis c (docs/colour.md, "How
+// it is computed"): one colour per column where the triangle lies over it,
+// split among the column's cells by the area the plane has in each. Every
+// number depends only on the triangle and the cell, not on the window.
 void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
   if (loop.empty()) return;
-  const TriangleColour surface(v, colour, *textures_);
-  Polygon whole;
+  const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
+  const int c = dominantAxis(n);
+  if (!(std::abs(n[c]) > 0) || !std::isfinite(length(n))) return;  // no area: no colour
+  const int a = (c + 1) % 3, b = (c + 2) % 3;
+  const TriangleColour surface(v, n, c, colour, *textures_);
+  // Height along c over (x_a, x_b); area of the surface per unit of projected area.
+  const double ga = -n[a] / n[c], gb = -n[b] / n[c], t0 = dot(n, v[0]) / n[c];
+  const double areaScale = length(n) / std::abs(n[c]);
+  const double slope2 = ga * ga + gb * gb;
+  const double slopeHi = std::max(std::abs(ga), std::abs(gb)),
+               slopeLo = std::min(std::abs(ga), std::abs(gb));
+  const double cLo = std::min({v[0][c], v[1][c], v[2][c]}),
+               cHi = std::max({v[0][c], v[1][c], v[2][c]});
+  double far = 1;
+  for (int k = 0; k < 3; ++k)
+    for (int i = 0; i < 3; ++i) far = std::max(far, std::abs(v[k][i]));
+  const double margin = 1e-9 * far;  // far above the clips' rounding: a cell is not lost to it
+  // Edge functions, >= 0 inside the projection: a column whose square they all
+  // pass at its worst corner lies inside it.
+  const double orientation = n[c] > 0 ? 1.0 : -1.0;
+  double edgeA[3], edgeB[3], edgeK[3];
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 e = sub(v[(i + 1) % 3], v[i]);
+    edgeA[i] = -e[b] * orientation;
+    edgeB[i] = e[a] * orientation;
+    edgeK[i] = -(edgeA[i] * v[i][a] + edgeB[i] * v[i][b]) + std::min(0.0, edgeA[i]) +
+               std::min(0.0, edgeB[i]);
+  }
+  Polygon2 whole, row, piece, band;
   whole.size = 3;
-  for (int k = 0; k < 3; ++k) whole.p[k] = v[k];
-  // A polygon inside a slab is its own clip (every vertex kept, none added):
-  // it is used as it is, which changes no piece.
-  auto extent = [](const Polygon& poly, int axis, double& lo, double& hi) {
-    lo = hi = poly.p[0][axis];
-    for (int i = 1; i < poly.size; ++i)
-      lo = std::min(lo, poly.p[i][axis]), hi = std::max(hi, poly.p[i][axis]);
-  };
-  double xLo, xHi;
-  extent(whole, 0, xLo, xHi);
-  double area;
-  std::array<double, 3> integral;
-  Polygon row, column;
-  PolygonOf<192> piece;
-  for (int64_t x = loop.lo[0]; x <= loop.hi[0]; ++x) {
-    const Polygon& rowPiece = slabPiece(whole, 0, x, xLo, xHi, row);
-    if (rowPiece.size == 0) continue;
-    int64_t yFirst = loop.lo[1], yLast = loop.hi[1];
-    cellsOfPolygon(rowPiece, 1, 0.0, yFirst, yLast);
-    double yLo, yHi;
-    extent(rowPiece, 1, yLo, yHi);
-    for (int64_t y = yFirst; y <= yLast; ++y) {
-      const Polygon& columnPiece = slabPiece(rowPiece, 1, y, yLo, yHi, column);
-      if (columnPiece.size == 0) continue;
-      int64_t zFirst = loop.lo[2], zLast = loop.hi[2];
-      cellsOfPolygon(columnPiece, 2, 0.0, zFirst, zLast);
-      double zLo, zHi;
-      extent(columnPiece, 2, zLo, zHi);
-      const uint64_t columnKey = mortonEncode({uint32_t(x), uint32_t(y), 0});
-      for (int64_t z = zFirst; z <= zLast; ++z) {
-        const uint64_t key = columnKey | mortonEncode({0, 0, uint32_t(z)});
-        if (zLo >= double(z) && zHi <= double(z + 1)) {
-          surface.integrate(columnPiece.p, columnPiece.size, area, integral);
-        } else {
-          clipToSlabInto(columnPiece, 2, double(z), double(z + 1), piece);
-          if (piece.size == 0) continue;
-          surface.integrate(piece.p, piece.size, area, integral);
+  for (int k = 0; k < 3; ++k) whole.p[k][0] = v[k][a], whole.p[k][1] = v[k][b];
+  const uint64_t maskC = 0x1249249249249249ULL << c;  // the Morton key bits of axis c
+  for (int64_t pa = loop.lo[a]; pa <= loop.hi[a]; ++pa) {
+    clipBetween(whole, 1, 0, double(pa), double(pa + 1), row);
+    if (row.size == 0) continue;
+    double wLo = INFINITY, wHi = -INFINITY;
+    for (int i = 0; i < row.size; ++i)
+      wLo = std::min(wLo, row.p[i][1]), wHi = std::max(wHi, row.p[i][1]);
+    const int64_t pbFirst = std::max(loop.lo[b], int64_t(std::ceil(wLo - margin)) - 1);
+    const int64_t pbLast = std::min(loop.hi[b], int64_t(std::floor(wHi + margin)));
+    const uint64_t rowKey = spreadBits3(uint64_t(pa)) << a;
+    for (int64_t pb = pbFirst; pb <= pbLast; ++pb) {
+      bool inside = true;  // the square inside the projection
+      for (int i = 0; i < 3; ++i)
+        inside = inside && edgeA[i] * double(pa) + edgeB[i] * double(pb) + edgeK[i] > 0;
+      const uint64_t columnKey = rowKey | spreadBits3(uint64_t(pb)) << b;
+      if (inside) {
+        // The whole square: the plane's heights over it are h +- (|ga| + |gb|) / 2,
+        // their distribution squareBelow; each cell's colour at the point moved
+        // along the slope to the middle of the cell's heights (about the
+        // centroid of its part: the colour is affine, so about its mean there).
+        const double xa = double(pa) + 0.5, xb = double(pb) + 0.5;
+        const double h = t0 + ga * xa + gb * xb, half = 0.5 * (slopeHi + slopeLo);
+        const double hLo = h - half, hHi = h + half;
+        // The column's cells, then those in the window (whether it has one
+        // cell or several must not depend on the window).
+        const int64_t cellFirst = int64_t(std::ceil(hLo - margin)) - 1,
+                      cellLast = int64_t(std::floor(hHi + margin));
+        const int64_t first = std::max(loop.lo[c], cellFirst),
+                      last = std::min(loop.hi[c], cellLast);
+        if (first > last) continue;
+        const bool oneColour = cellFirst == cellLast || !(hHi > hLo);
+        std::array<uint64_t, 3> rgb = surface.at(xa, xb);
+        uint64_t keyC = spreadBits3(uint64_t(first)) << c;
+        for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
+          // A plane without slope counts fully in each cell it lies in.
+          const double share = !(hHi > hLo) ? 1.0
+                                            : squareBelow(double(pc + 1) - hLo, slopeHi, slopeLo) -
+                                                  squareBelow(double(pc) - hLo, slopeHi, slopeLo);
+          if (!oneColour) {
+            const double middle = 0.5 * (std::max(hLo, double(pc)) + std::min(hHi, double(pc + 1)));
+            const double t = (middle - h) / slope2;
+            rgb = surface.at(xa + ga * t, xb + gb * t);
+          }
+          colourSums_.add(columnKey | keyC, colourWeight(share * areaScale), rgb);
         }
-        colourSums_.add(key, area, integral);
+        continue;
+      }
+      // A part of the square: the piece over it, cut at each cell's heights.
+      clipBetween(row, 0, 1, double(pb), double(pb + 1), piece);
+      if (piece.size == 0) continue;
+      double hLo = INFINITY, hHi = -INFINITY;
+      for (int i = 0; i < piece.size; ++i) {
+        const double h = t0 + ga * piece.p[i][0] + gb * piece.p[i][1];
+        hLo = std::min(hLo, h), hHi = std::max(hHi, h);
+      }
+      hLo = std::max(hLo, cLo), hHi = std::min(hHi, cHi);
+      const int64_t cellFirst = int64_t(std::ceil(hLo - margin)) - 1,
+                    cellLast = int64_t(std::floor(hHi + margin));
+      const int64_t first = std::max(loop.lo[c], cellFirst), last = std::min(loop.hi[c], cellLast);
+      uint64_t keyC = first <= last ? spreadBits3(uint64_t(first)) << c : 0;
+      for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
+        // One cell, or a plane without slope: the whole piece (counted fully
+        // in each cell it lies in); else its part between the cell's heights.
+        const bool whole = cellFirst == cellLast || !(slope2 > 0);
+        if (!whole) clipBetween(piece, ga, gb, double(pc) - t0, double(pc + 1) - t0, band);
+        const Polygon2& part = whole ? piece : band;
+        if (part.size == 0) continue;
+        double area, xa, xb;
+        measure(part, double(pa), double(pb), area, xa, xb);
+        colourSums_.add(columnKey | keyC, colourWeight(area * areaScale), surface.at(xa, xb));
       }
     }
   }
@@ -1032,7 +1164,7 @@ void Voxelizer::collectCrossings(const Vec3 v[3]) {
     stats_.candidatePairs += uint64_t(yLast - yFirst + 1);
     for (int64_t y = yFirst; y <= yLast; ++y) {
       const double cx = double(x) + 0.5, cy = double(y) + 0.5;
-      bool inside = true;
+      bool inside = true;  // the square inside the projection
       for (int i = 0; i < 3 && inside; ++i) {
         const Vec3& s = *p[i];
         const Vec3& t = *p[(i + 1) % 3];
