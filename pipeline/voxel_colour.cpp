@@ -36,23 +36,6 @@ TriangleColour::TriangleColour(const Vec3 v[3], const Vec3& n, int c, const Surf
   level_ = span > 1 && std::isfinite(span) ? std::log2(span) : 0.0;
 }
 
-std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
-  double rgb[3];
-  for (int k = 0; k < 3; ++k) rgb[k] = base_[k] + slopeA_[k] * xa + slopeB_[k] * xb;
-  if (texture_) {
-    double u = base_[3] + slopeA_[3] * xa + slopeB_[3] * xb,
-           v = base_[4] + slopeA_[4] * xa + slopeB_[4] * xb;
-    if (!std::isfinite(u) || !std::isfinite(v)) u = v = 0;  // a sliver's slopes overflowed
-    const LinearRgb t = texture_->sample(u, v, level_);
-    for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
-  }
-  std::array<uint64_t, 3> out;
-  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its call.
-  for (int k = 0; k < 3; ++k)
-    out[size_t(k)] = uint64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5);
-  return out;
-}
-
 ColourSums::ColourSums(int depth) : depth_(depth) {
   const int keyBits = 3 * std::clamp(depth - 2, 0, kMaxDepth - 2);  // of a brick key
   const int bucketBits = std::min(kMaxBucketBits, keyBits);

@@ -60,6 +60,24 @@ class TriangleColour {
   double level_ = 0;
 };
 
+// Inline: called for every cell of the colour walk.
+inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
+  double rgb[3];
+  for (int k = 0; k < 3; ++k) rgb[k] = base_[k] + slopeA_[k] * xa + slopeB_[k] * xb;
+  if (texture_) {
+    double u = base_[3] + slopeA_[3] * xa + slopeB_[3] * xb,
+           v = base_[4] + slopeA_[4] * xa + slopeB_[4] * xb;
+    if (!std::isfinite(u) || !std::isfinite(v)) u = v = 0;  // a sliver's slopes overflowed
+    const LinearRgb t = texture_->sample(u, v, level_);
+    for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
+  }
+  std::array<uint64_t, 3> out;
+  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its call.
+  for (int k = 0; k < 3; ++k)
+    out[size_t(k)] = uint64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5);
+  return out;
+}
+
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
 // and reduced (one per voxel). As in BrickMap, sums go to a small
 // direct-mapped cache of whole bricks (4^3 voxels' sums); a brick leaves it,
