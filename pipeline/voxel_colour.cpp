@@ -43,6 +43,12 @@ ColourSums::ColourSums(int depth) : depth_(depth) {
   bucketCount_ = size_t{1} << bucketBits;
 }
 
+void ColourSums::setLimit(uint64_t bytes) {
+  // The buckets grow to twice what a compaction leaves before the next one.
+  slotLimit_ = std::max<size_t>(1, size_t(bytes / (2 * sizeof(Slot))));
+  nextCompaction_ = std::min(nextCompaction_, slotLimit_);
+}
+
 void ColourSums::allocate() {
   cache_.resize(kCacheLines);
   buckets_.resize(bucketCount_);
@@ -66,6 +72,9 @@ void ColourSums::evict(const Line& line) {
   // The same voxels evicted many times (a fine mesh): keep about twice the voxels.
   if (logged_ >= nextCompaction_) {
     compact();
+    if (logged_ > slotLimit_)
+      throw MemoryShareExceeded("more than " + std::to_string(2 * slotLimit_ * sizeof(Slot) >> 20) +
+                                " MiB of colour sums");
     nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
   }
 }

@@ -18,6 +18,7 @@
 #include "formats/mesh/mesh.h"
 #include "formats/mesh/surface_colour.h"
 #include "formats/mesh/triangle_stream.h"
+#include "pipeline/brick_map.h"
 #include "pipeline/texture.h"
 
 namespace svodag {
@@ -114,6 +115,10 @@ class ColourSums {
     for (int k = 0; k < 3; ++k) slot.rgb[k] += rgb[k];
   }
 
+  // At most about this many bytes in the buckets: beyond, the next compaction
+  // throws MemoryShareExceeded (brought forward by the limit, as BrickMap's).
+  void setLimit(uint64_t bytes);
+
   std::vector<ColourSum> takeSorted();
   // Several sums' union (the voxelizers of one job's threads; one depth).
   static std::vector<ColourSum> takeSortedUnion(std::vector<ColourSums*> parts);
@@ -157,6 +162,7 @@ class ColourSums {
   std::vector<Bucket> buckets_;              // empty, or bucketCount_ of them
   size_t logged_ = 0;                        // slots in all buckets
   size_t nextCompaction_ = size_t{1} << 20;  // 32 MiB of slots
+  size_t slotLimit_ = SIZE_MAX;              // after a compaction; twice that before the next
 };
 
 // The mean linear colour of summed pieces, in units of 1/65535.

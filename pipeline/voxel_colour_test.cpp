@@ -347,6 +347,36 @@ TEST(VoxelColour, EveryVoxelOfTheShapeHasAColour) {
   EXPECT_TRUE(std::includes(coloured.begin(), coloured.end(), keys.begin(), keys.end()));
 }
 
+TEST(VoxelColour, ColourSumsBeyondTheMemoryShareThrow) {
+  // 64 planes of a 64^3 grid fill 4096 bricks, within a 1 MiB share's 16384
+  // bricks; their 262144 voxels' colour sums (32 bytes each) are 8 MiB.
+  ColouredMesh mesh;
+  SurfaceColour grey;
+  grey.coloured = true;
+  grey.corner = {LinearRgb{0.5f, 0.5f, 0.5f}, LinearRgb{0.5f, 0.5f, 0.5f},
+                 LinearRgb{0.5f, 0.5f, 0.5f}};
+  for (int z = 0; z < 64; ++z) {
+    const double h = z + 0.5;
+    mesh.triangles.push_back(Triangle{{Point3{0, 0, h}, Point3{64, 0, h}, Point3{64, 64, h}}});
+    mesh.triangles.push_back(Triangle{{Point3{0, 0, h}, Point3{64, 64, h}, Point3{0, 64, h}}});
+    mesh.colours.insert(mesh.colours.end(), 2, grey);
+  }
+  const std::vector<Texture> none;
+  Voxelizer plain(kIdentity, 6, VoxelMode::Conservative);
+  plain.setMemoryLimit(1 << 20);
+  plain.add(mesh.triangles);
+  EXPECT_EQ(plain.finish().voxelCount(), 64u * 64 * 64);
+  Voxelizer coloured(kIdentity, 6, VoxelMode::Conservative);
+  coloured.enableColour(none);
+  coloured.setMemoryLimit(1 << 20);
+  EXPECT_THROW(
+      {
+        coloured.add(mesh.triangles, mesh.colours);
+        coloured.takeColourSums();
+      },
+      MemoryShareExceeded);
+}
+
 TEST(VoxelColour, SolidFillRefusesColour) {
   Voxelizer v(kIdentity, 4, VoxelMode::Conservative, Fill::Solid);
   const std::vector<Texture> none;

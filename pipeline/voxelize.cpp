@@ -1219,6 +1219,9 @@ void Voxelizer::setMemoryLimit(uint64_t bytes) {
   // in build.cpp); a crossing 16, twice while its vector grows.
   bricks_.setLimit(size_t(bytes / 64));
   crossingLimit_ = size_t(bytes / 32);
+  // The colour sums (32 bytes a voxel in the buckets) get the same share: the
+  // tile estimate gives colour 16 times the shape's bytes a voxel (budget.cpp).
+  colourSums_.setLimit(bytes);
 }
 
 void Voxelizer::setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi) {
