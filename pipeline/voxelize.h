@@ -71,8 +71,8 @@ class Voxelizer {
   void setWindow(const std::array<int64_t, 3>& lo, const std::array<int64_t, 3>& hi);
 
   // A bound on the bytes this voxelizer's voxels, solid fill's ray
-  // crossings and (each on its own) colour sums may take; beyond it add or finish throws MemoryShareExceeded
-  // (a few triangles across a deep grid set more voxels than any budget).
+  // crossings and (each on its own) colour sums may take; beyond it add or finish throws
+  // MemoryShareExceeded (a few triangles across a deep grid set more voxels than any budget).
   void setMemoryLimit(uint64_t bytes);
 
   // Triangles in world coordinates.
