@@ -40,6 +40,7 @@ struct SceneScan {
   uint64_t skipped = 0;
   std::vector<std::string> warnings;  // the readers', per input
   bool coloured = false;              // a triangle has a colour (read with colour on)
+  std::vector<std::string> sideFiles;  // every input's meshSideFiles, sorted, each once
 };
 
 void include(Bounds& bounds, bool& any, const Point3& v) {
@@ -79,6 +80,7 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
       }
       file.skipped = stream->skippedTriangles();
       file.warnings = stream->warnings();
+      file.sideFiles = meshSideFiles(*stream);
     } catch (const Error& e) {
       if (!badInputs || e.kind() != ErrorKind::Input) throw;
       badInputs->push_back({index, e.what()});
@@ -91,7 +93,11 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
     scan.skipped += file.skipped;
     scan.coloured = scan.coloured || file.coloured;
     scan.warnings.insert(scan.warnings.end(), file.warnings.begin(), file.warnings.end());
+    scan.sideFiles.insert(scan.sideFiles.end(), file.sideFiles.begin(), file.sideFiles.end());
   }
+  std::sort(scan.sideFiles.begin(), scan.sideFiles.end());
+  scan.sideFiles.erase(std::unique(scan.sideFiles.begin(), scan.sideFiles.end()),
+                       scan.sideFiles.end());
   if (badInputs && badInputs->size() == inputs.size()) {
     // Nothing is left to build: the inputs' own errors are the message.
     std::string all;
@@ -123,13 +129,6 @@ VoxelSet voxelizeScene(const std::vector<InputFile>& inputs, const ReadOptions& 
   return Voxelizer::finishTogether(shares, &stats);
 }
 
-// --colour-error: each channel's bound, in 8-bit codes.
-void checkColourError(int error) {
-  if (error < 0 || error > 255)
-    throw Error(ErrorKind::Usage,
-                "--colour-error " + std::to_string(error) + ": want an integer 0..255");
-}
-
 // --work, or by default OUTPUT.work beside the output.
 std::string workRootOf(const BuildOptions& options) {
   return options.workDir.empty() ? options.output + ".work" : options.workDir;
@@ -148,6 +147,13 @@ void cleanUpWork(const WorkDir& work, bool defaultWork, bool keepWork) {
 }
 
 }  // namespace
+
+// --colour-error: each channel's bound, in 8-bit codes.
+void checkColourError(int error) {
+  if (error < 0 || error > 255)
+    throw Error(ErrorKind::Usage,
+                "--colour-error " + std::to_string(error) + ": want an integer 0..255");
+}
 
 BuildReport buildInMemory(const BuildOptions& options) {
   const auto start = std::chrono::steady_clock::now();
@@ -268,8 +274,11 @@ BuildReport build(const BuildOptions& options) {
     journal.clear();
     work.removeArtifacts();
   }
+  // The side files the earlier run's readers read: unchanged, with the
+  // same inputs, the readers would read them again (the scan learns them).
+  std::vector<SideFile> sideFiles = sideFilesNow(sideFilesOfManifest(before));
   auto manifestFor = [&](int tileDepth) {
-    return manifestJson(inputs, checksums, options, tileDepth);
+    return manifestJson(inputs, checksums, options, tileDepth, sideFiles);
   };
 
   // Stage 1: scan (bounds and counts) unless the journal has it. A manifest
@@ -295,6 +304,7 @@ BuildReport build(const BuildOptions& options) {
     progress.beginStage("scan", options.inputs.size(), "files");
     stop.check("before the scan");
     scan = scanScene(inputs, read, &progress, options.strict ? nullptr : &badInputs, stop);
+    sideFiles = sideFilesNow(scan.sideFiles);
     progress.endStage();
   }
   std::vector<const InputFile*> goodInputs;
@@ -428,8 +438,11 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
   for (const std::string& path : options.inputs) inputs.emplace_back(path);
   for (const InputFile& input : inputs) checksums.push_back(input.checksum());
   int oldTileDepth = 0;
-  if (!sameBuildButTileDepth(readText(work.manifest()), manifestJson(inputs, checksums, options, 0),
-                             oldTileDepth))
+  const std::string manifest = readText(work.manifest());
+  if (!sameBuildButTileDepth(
+          manifest,
+          manifestJson(inputs, checksums, options, 0, sideFilesNow(sideFilesOfManifest(manifest))),
+          oldTileDepth))
     return std::nullopt;
   report.triangles = scan->triangles;
   report.skippedTriangles = scan->skipped;

@@ -118,6 +118,7 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock,
   if (manifest.empty())
     throw Error(ErrorKind::Usage, workDir + ": no plan here (run svodag plan first)");
   p.options = optionsOfManifest(manifest, p.work->manifest());
+  checkSideFilesUnchanged(manifest, p.work->manifest());
   BuildOptions& o = p.options;
   o.workDir = workDir;
   // Only a step that holds the lock alone may cut the plan's torn tail.

@@ -12,9 +12,58 @@
 
 namespace svodag {
 
+std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths) {
+  std::vector<SideFile> files;
+  for (const std::string& path : paths) {
+    SideFile f{std::filesystem::absolute(path).lexically_normal().string(), 0, 0, "missing"};
+    try {
+      const InputFile file(path);
+      f.bytes = file.bytes(), f.mtimeNs = file.mtimeNs(), f.xxh3 = hex64(file.checksum());
+    } catch (const Error&) {
+      // A manifest that names the file differs; the reader says what is wrong with it.
+    }
+    files.push_back(f);
+  }
+  return files;
+}
+
+std::vector<std::string> sideFilesOfManifest(const std::string& manifest) {
+  const auto m = nlohmann::json::parse(manifest, nullptr, false);
+  std::vector<std::string> paths;
+  if (m.is_object() && m.contains("side_files") && m["side_files"].is_object())
+    for (auto it = m["side_files"].begin(); it != m["side_files"].end(); ++it)
+      paths.push_back(it.key());
+  return paths;
+}
+
+namespace {
+
+nlohmann::json sideFilesJson(const std::vector<SideFile>& files) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const SideFile& f : files)
+    out[f.path] = {{"bytes", f.bytes}, {"mtime_ns", f.mtimeNs}, {"xxh3", f.xxh3}};
+  return out;
+}
+
+}  // namespace
+
+void checkSideFilesUnchanged(const std::string& manifest, const std::string& path) {
+  const auto m = nlohmann::json::parse(manifest, nullptr, false);
+  if (!m.is_object() || !m.contains("side_files")) return;
+  const nlohmann::json now = sideFilesJson(sideFilesNow(sideFilesOfManifest(manifest)));
+  const std::string differences =
+      manifestDifferences(jsonText(nlohmann::json{{"side_files", m["side_files"]}}),
+                          jsonText(nlohmann::json{{"side_files", now}}));
+  if (!differences.empty())
+    throw Error(ErrorKind::Usage, path +
+                                      ": a file the planned meshes read is not as it was; what "
+                                      "differs:\n" +
+                                      differences + "run svodag plan again (with --force)");
+}
+
 std::string manifestJson(const std::vector<InputFile>& inputs,
                          const std::vector<uint64_t>& checksums, const BuildOptions& o,
-                         int tileDepth) {
+                         int tileDepth, const std::vector<SideFile>& sideFiles) {
   nlohmann::json files = nlohmann::json::array();
   for (size_t i = 0; i < inputs.size(); ++i)
     files.push_back(
@@ -22,19 +71,22 @@ std::string manifestJson(const std::vector<InputFile>& inputs,
          {"bytes", inputs[i].bytes()},
          {"mtime_ns", inputs[i].mtimeNs()},
          {"xxh3", hex64(checksums[i])}});
-  return jsonText(nlohmann::json{{"svodag_work", 1},
-                                 {"inputs", files},
-                                 {"parameters",
-                                  {{"depth", o.depth},
-                                   {"voxel_size", o.voxelSize},
-                                   {"mode", o.mode},
-                                   {"fill", o.fill},
-                                   {"skip_bad", o.skipBad},
-                                   {"strict", o.strict},
-                                   {"colour", o.colour},
-                                   {"colour_error", o.colourMaxError},
-                                   {"tile_depth", tileDepth}}}},
-                  2);
+  nlohmann::json manifest{{"svodag_work", 1},
+                          {"inputs", files},
+                          {"parameters",
+                           {{"depth", o.depth},
+                            {"voxel_size", o.voxelSize},
+                            {"mode", o.mode},
+                            {"fill", o.fill},
+                            {"skip_bad", o.skipBad},
+                            {"strict", o.strict},
+                            {"colour", o.colour},
+                            {"colour_error", o.colourMaxError},
+                            {"tile_depth", tileDepth}}}};
+  // Keyed by path, so that a refusal names the file that changed; absent
+  // without any, so that a build without colour has the manifest it had.
+  if (!sideFiles.empty()) manifest["side_files"] = sideFilesJson(sideFiles);
+  return jsonText(manifest, 2);
 }
 
 bool sameBuildButTileDepth(const std::string& before, const std::string& now, int& oldTileDepth) {

@@ -16,12 +16,30 @@ class Journal;
 class WorkDir;
 struct BuildOptions;
 
+// A file besides the meshes that the build reads (an MTL library, a
+// texture, a glTF buffer or image: meshSideFiles in
+// formats/mesh/triangle_stream.h), as it is now.
+struct SideFile {
+  std::string path;  // absolute
+  uint64_t bytes = 0;
+  int64_t mtimeNs = 0;
+  std::string xxh3;  // "missing" when it cannot be read
+};
+std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths);
+// The side files a manifest names (none when it names none or is no manifest).
+std::vector<std::string> sideFilesOfManifest(const std::string& manifest);
+// A plan's steps read its textures again (tile) or the tiles made from them
+// (merge): Error Usage naming each side file of `manifest` (the file at
+// `path`) that is not as it was.
+void checkSideFilesUnchanged(const std::string& manifest, const std::string& path);
+
 // What the work directory is for: the inputs as they are now (each
-// checksum read through the descriptor the build reads the file by) and
-// every parameter that changes the output (not threads or memory: they do not).
+// checksum read through the descriptor the build reads the file by), the
+// side files their colour reads, and every parameter that changes the
+// output (not threads or memory: they do not).
 std::string manifestJson(const std::vector<InputFile>& inputs,
                          const std::vector<uint64_t>& checksums, const BuildOptions& o,
-                         int tileDepth);
+                         int tileDepth, const std::vector<SideFile>& sideFiles);
 // Whether two manifests are of the same build but for the tile depth (which
 // does not change the output); `oldTileDepth` gets the earlier one's.
 bool sameBuildButTileDepth(const std::string& before, const std::string& now, int& oldTileDepth);

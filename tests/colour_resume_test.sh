@@ -14,6 +14,7 @@ dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 fail() { echo "colour_resume_test: FAIL: $*" >&2; exit 1; }
 cp "$data/LeePerrySmith.obj" "$data/LeePerrySmith.mtl" "$data/Map-COL.jpg" "$dir/"
+cp -p "$dir/Map-COL.jpg" "$dir/texture.orig"  # to put back as it was, its time too
 mesh=$dir/LeePerrySmith.obj
 grid=(--depth 7 --tile-depth 4 --threads 2 --memory 128M --progress none)
 
@@ -53,6 +54,13 @@ done
 # The cluster's steps: plan, two shards, merge.
 "$svodag" plan "$mesh" "${grid[@]}" --work "$dir/plan" >/dev/null
 "$svodag" tile --work "$dir/plan" --shard 0/2 --threads 1 >/dev/null
+# The texture changed after the plan: its tiles would mix two textures.
+printf '\n' >>"$dir/Map-COL.jpg"
+code=0
+"$svodag" tile --work "$dir/plan" --shard 1/2 --threads 2 >/dev/null 2>"$dir/err" || code=$?
+[ $code -eq 2 ] && grep -q "side_files\..*/Map-COL.jpg\.xxh3" "$dir/err" && grep -q "svodag plan again" "$dir/err" ||
+  fail "a texture changed after the plan: exit $code, $(cat "$dir/err")"
+cp -p "$dir/texture.orig" "$dir/Map-COL.jpg"
 "$svodag" tile --work "$dir/plan" --shard 1/2 --threads 2 >/dev/null
 finished "$svodag" merge --work "$dir/plan" -o "$dir/merged.svdag" --keep-work || fail "the merge failed"
 same_colours "$dir/plan" "plan, tile, merge"
@@ -65,4 +73,30 @@ ls "$dir/plain.work/levels/"*.colour >/dev/null 2>&1 && fail "--no-colour wrote 
 code=0
 "$svodag" build "$mesh" "${grid[@]}" --colour-error 256 -o "$dir/bad.svdag" 2>"$dir/err" || code=$?
 [ $code -ne 0 ] && grep -q -- "--colour-error" "$dir/err" || fail "--colour-error 256 was not refused (exit $code)"
+# A side file of the mesh's colour (its MTL library, its texture) changed
+# between the kill and the rerun is refused, naming it, as a changed mesh is
+# (the work directory's tiles were made from the old one); as it was (bytes
+# and time, cp -p), the build resumes to the uninterrupted build's bytes.
+cp -p "$dir/LeePerrySmith.mtl" "$dir/mtl.orig"
+work=$dir/side.work
+rm -rf "$work" "$dir/side.svdag"
+code=0
+SVODAG_CRASH_AT=tile-built:3 "$svodag" build "$mesh" "${grid[@]}" -o "$dir/side.svdag" --work "$work" 2>/dev/null || code=$?
+[ $code -eq 137 ] || fail "side files: expected the build to be killed (137), it exited $code"
+grep -q '"side_files"' "$work/manifest.json" && grep -q 'Map-COL.jpg' "$work/manifest.json" &&
+  grep -q 'LeePerrySmith.mtl' "$work/manifest.json" || fail "the manifest names no side files: $(cat "$work/manifest.json")"
+for side in Map-COL.jpg LeePerrySmith.mtl; do
+  printf '\n' >>"$dir/$side"  # a byte more: after the JPEG's end, an empty line of the MTL
+  code=0
+  "$svodag" build "$mesh" "${grid[@]}" -o "$dir/side.svdag" --work "$work" 2>"$dir/err" || code=$?
+  [ $code -eq 2 ] && grep -q "side_files\..*/$side\.xxh3" "$dir/err" && grep -q "give --force" "$dir/err" ||
+    fail "a changed $side: exit $code, $(cat "$dir/err")"
+  [ -e "$dir/side.svdag" ] && fail "a changed $side: an output was written"
+  cp -p "$dir/texture.orig" "$dir/Map-COL.jpg"
+  cp -p "$dir/mtl.orig" "$dir/LeePerrySmith.mtl"
+done
+finished "$svodag" build "$mesh" "${grid[@]}" -o "$dir/side.svdag" --work "$work" --keep-work ||
+  fail "side files as they were: the rerun failed"
+same_colours "$work" "side files as they were"
+cmp -s "$dir/side.svdag" "$dir/reference.svdag" || fail "side files as they were: the output differs"
 echo "colour_resume_test: ok"

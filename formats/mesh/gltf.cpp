@@ -348,6 +348,7 @@ class GltfTriangleStream final : public TriangleStream {
     return anyColour_ ? &colours_ : nullptr;
   }
   std::vector<TextureRef> textures() const override { return textures_; }
+  std::vector<std::string> filesRead() const override { return filesRead_; }
 
  private:
   void load(const MeshSource& source) {
@@ -357,7 +358,7 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, nullptr});
+    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, &filesRead_});
     // --no-colour decodes no image.
     loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
     std::string bytes;
@@ -429,7 +430,8 @@ class GltfTriangleStream final : public TriangleStream {
     return ::access(path.c_str(), F_OK) == 0;
   }
   static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
-                            const std::string& path, void*) {
+                            const std::string& path, void* filesRead) {
+    static_cast<std::vector<std::string>*>(filesRead)->push_back(path);
     try {
       out->clear();
       readFileInChunks(
@@ -766,6 +768,7 @@ class GltfTriangleStream final : public TriangleStream {
   uint64_t triangle_ = 0;
   uint64_t skipped_ = 0;
   std::vector<std::string> warnings_;
+  std::vector<std::string> filesRead_;  // buffers and images, through readWholeFile
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;

@@ -238,6 +238,7 @@ class IndexedTriangleStream final : public TriangleStream {
     return colour_ ? &colours_ : nullptr;
   }
   std::vector<TextureRef> textures() const override { return parser_->textures(); }
+  std::vector<std::string> filesRead() const override { return parser_->filesRead(); }
 
   std::vector<std::string> warnings() const override {
     std::vector<std::string> all = parser_->warnings();

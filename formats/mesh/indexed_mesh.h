@@ -54,6 +54,7 @@ class IndexedMeshParser {
     s.coloured = false, s.texture = -1, s.uv.clear();
   }
   virtual std::vector<TextureRef> textures() const { return {}; }
+  virtual std::vector<std::string> filesRead() const { return {}; }  // TriangleStream's
 
   Indexing indexing() const { return indexing_; }
   // What the parser accepted but doubts, one message each ("scan.ply:3: ...").

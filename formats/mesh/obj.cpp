@@ -185,6 +185,9 @@ class ObjParser final : public IndexedMeshParser {
   bool readsColour() const override { return colour_; }
   void polygonSurface(PolygonSurface& s) const override { s = surface_; }
   std::vector<TextureRef> textures() const override { return textures_.list; }
+  std::vector<std::string> filesRead() const override {
+    return {librariesRead_.begin(), librariesRead_.end()};
+  }
 
  private:
   bool colour_;

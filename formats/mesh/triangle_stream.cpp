@@ -72,3 +72,17 @@ std::unique_ptr<TriangleStream> openMeshStream(const MeshSource& source,
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+std::vector<std::string> meshSideFiles(const TriangleStream& stream) {
+  std::vector<std::string> files = stream.filesRead();
+  // Texels a reader decoded itself came from a file it read (or the mesh).
+  for (const TextureRef& t : stream.textures())
+    if (!t.decoded) files.push_back(t.path);
+  std::sort(files.begin(), files.end());
+  files.erase(std::unique(files.begin(), files.end()), files.end());
+  return files;
+}
+
+}  // namespace svodag

@@ -54,6 +54,10 @@ class TriangleStream {
   virtual const std::vector<SurfaceColour>* colours() const { return nullptr; }
   // The textures SurfaceColour::texture indexes; complete once next() returned 0.
   virtual std::vector<TextureRef> textures() const { return {}; }
+  // The files besides the mesh that the reader read for its shape or colour
+  // (MTL libraries, glTF buffers and images), as opened; complete once
+  // next() returned 0. meshSideFiles adds the textures named.
+  virtual std::vector<std::string> filesRead() const { return {}; }
 
   const std::string& path() const { return path_; }
 
@@ -71,5 +75,10 @@ std::unique_ptr<TriangleStream> openTriangleStream(const std::string& path,
 class InputFile;
 std::unique_ptr<TriangleStream> openTriangleStream(const InputFile& file,
                                                    const ReadOptions& options = {});
+
+// Every file besides the mesh whose bytes the stream's triangles or colour come from:
+// filesRead() and the textures() read by path, sorted, each once (what a
+// build's manifest holds, pipeline/resume.h); complete once next() returned 0.
+std::vector<std::string> meshSideFiles(const TriangleStream& stream);
 
 }  // namespace svodag

@@ -153,3 +153,33 @@ TEST(TriangleStream, AFileThatGrowsWhileReadIsAnErrorInEveryFormat) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+// The files a build's manifest checks (pipeline/resume.h): each file the
+// colour reads besides the mesh, once read through, and none without colour.
+TEST(TriangleStream, ColourSideFilesAreEveryFileTheColourReads) {
+  const std::string avocado = std::string(SVODAG_SOURCE_DIR) + "/data/colour/avocado/";
+  auto sideFiles = [&](const std::string& name, bool colour) {
+    ReadOptions options;
+    options.colour = colour;
+    auto stream = openTriangleStream(avocado + name, options);
+    std::vector<Triangle> batch;
+    while (stream->next(batch, 4096) > 0) {
+    }
+    std::vector<std::string> names;
+    for (const std::string& path : meshSideFiles(*stream))
+      names.push_back(std::filesystem::path(path).filename().string());
+    return names;
+  };
+  using Names = std::vector<std::string>;
+  EXPECT_EQ(sideFiles("Avocado_lite.obj", true),
+            (Names{"Avocado_baseColor_1024.png", "Avocado_lite.mtl"}));
+  EXPECT_EQ(sideFiles("Avocado_lite.gltf", true),
+            (Names{"Avocado.bin", "Avocado_baseColor_1024.png"}));
+  EXPECT_EQ(sideFiles("Avocado_lite.ply", true), Names{});
+  EXPECT_EQ(sideFiles("Avocado_lite.obj", false), Names{});
+  EXPECT_EQ(sideFiles("Avocado_lite.gltf", false), Names{"Avocado.bin"});  // its triangles
+}
+
+}  // namespace svodag
