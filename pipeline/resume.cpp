@@ -15,10 +15,10 @@ namespace svodag {
 std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths) {
   std::vector<SideFile> files;
   for (const std::string& path : paths) {
-    SideFile f{std::filesystem::absolute(path).lexically_normal().string(), 0, 0, "missing"};
+    SideFile f{std::filesystem::absolute(path).lexically_normal().string(), 0, "missing"};
     try {
       const InputFile file(path);
-      f.bytes = file.bytes(), f.mtimeNs = file.mtimeNs(), f.xxh3 = hex64(file.checksum());
+      f.bytes = file.bytes(), f.xxh3 = hex64(file.checksum());
     } catch (const Error&) {
       // A manifest that names the file differs; the reader says what is wrong with it.
     }
@@ -40,8 +40,7 @@ namespace {
 
 nlohmann::json sideFilesJson(const std::vector<SideFile>& files) {
   nlohmann::json out = nlohmann::json::object();
-  for (const SideFile& f : files)
-    out[f.path] = {{"bytes", f.bytes}, {"mtime_ns", f.mtimeNs}, {"xxh3", f.xxh3}};
+  for (const SideFile& f : files) out[f.path] = {{"bytes", f.bytes}, {"xxh3", f.xxh3}};
   return out;
 }
 

@@ -19,10 +19,10 @@ struct BuildOptions;
 // A file besides the meshes that the build reads (an MTL library, a
 // texture, a glTF buffer or image: meshSideFiles in
 // formats/mesh/triangle_stream.h), as it is now.
+// By its bytes alone, not its time: a texture copied back as it was resumes.
 struct SideFile {
   std::string path;  // absolute
   uint64_t bytes = 0;
-  int64_t mtimeNs = 0;
   std::string xxh3;  // "missing" when it cannot be read
 };
 std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths);

@@ -14,7 +14,7 @@ dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 fail() { echo "colour_resume_test: FAIL: $*" >&2; exit 1; }
 cp "$data/LeePerrySmith.obj" "$data/LeePerrySmith.mtl" "$data/Map-COL.jpg" "$dir/"
-cp -p "$dir/Map-COL.jpg" "$dir/texture.orig"  # to put back as it was, its time too
+cp "$dir/Map-COL.jpg" "$dir/texture.orig"  # to put back as it was (a new time: the bytes count)
 mesh=$dir/LeePerrySmith.obj
 grid=(--depth 7 --tile-depth 4 --threads 2 --memory 128M --progress none)
 
@@ -60,7 +60,7 @@ code=0
 "$svodag" tile --work "$dir/plan" --shard 1/2 --threads 2 >/dev/null 2>"$dir/err" || code=$?
 [ $code -eq 2 ] && grep -q "side_files\..*/Map-COL.jpg\.xxh3" "$dir/err" && grep -q "svodag plan again" "$dir/err" ||
   fail "a texture changed after the plan: exit $code, $(cat "$dir/err")"
-cp -p "$dir/texture.orig" "$dir/Map-COL.jpg"
+cp "$dir/texture.orig" "$dir/Map-COL.jpg"
 "$svodag" tile --work "$dir/plan" --shard 1/2 --threads 2 >/dev/null
 finished "$svodag" merge --work "$dir/plan" -o "$dir/merged.svdag" --keep-work || fail "the merge failed"
 same_colours "$dir/plan" "plan, tile, merge"
@@ -75,9 +75,9 @@ code=0
 [ $code -ne 0 ] && grep -q -- "--colour-error" "$dir/err" || fail "--colour-error 256 was not refused (exit $code)"
 # A side file of the mesh's colour (its MTL library, its texture) changed
 # between the kill and the rerun is refused, naming it, as a changed mesh is
-# (the work directory's tiles were made from the old one); as it was (bytes
-# and time, cp -p), the build resumes to the uninterrupted build's bytes.
-cp -p "$dir/LeePerrySmith.mtl" "$dir/mtl.orig"
+# (the work directory's tiles were made from the old one); as it was (its
+# bytes), the build resumes to the uninterrupted build's bytes.
+cp "$dir/LeePerrySmith.mtl" "$dir/mtl.orig"
 work=$dir/side.work
 rm -rf "$work" "$dir/side.svdag"
 code=0
@@ -92,8 +92,8 @@ for side in Map-COL.jpg LeePerrySmith.mtl; do
   [ $code -eq 2 ] && grep -q "side_files\..*/$side\.xxh3" "$dir/err" && grep -q "give --force" "$dir/err" ||
     fail "a changed $side: exit $code, $(cat "$dir/err")"
   [ -e "$dir/side.svdag" ] && fail "a changed $side: an output was written"
-  cp -p "$dir/texture.orig" "$dir/Map-COL.jpg"
-  cp -p "$dir/mtl.orig" "$dir/LeePerrySmith.mtl"
+  cp "$dir/texture.orig" "$dir/Map-COL.jpg"
+  cp "$dir/mtl.orig" "$dir/LeePerrySmith.mtl"
 done
 finished "$svodag" build "$mesh" "${grid[@]}" -o "$dir/side.svdag" --work "$work" --keep-work ||
   fail "side files as they were: the rerun failed"
