@@ -39,6 +39,9 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
       ->check(CLI::IsMember({"bool", "mask"}));
   c.exportVdb->add_option("--memory", c.memory, expansionMemory);
   c.exportVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
+  c.exportVdb->add_flag("!--no-colour", c.colour,
+                        "leave the colours out (default: a coloured file's go into a Vec3 grid "
+                        "named colour, in linear light)");
   c.importVdb = app.add_subcommand("import", "make a .svdag file from another format");
   c.importVdb->add_flag("--vdb", c.vdb, "from an OpenVDB grid's active voxels")->required();
   c.importVdb->add_option("input", c.in, "the .vdb file")->required();
@@ -48,6 +51,15 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
                           "the most memory OpenVDB's reader and the voxels may take (default: half "
                           "of the machine's, or of the cgroup limit)");
   c.importVdb->add_flag("-f,--force", c.force, "replace the output if it exists");
+  c.importVdb->add_option("--colour-grid", c.colourGrid,
+                          "the Vec3 grid of the voxels' linear-light colours, when the file has "
+                          "it (default: colour)");
+  c.importVdb->add_flag("!--no-colour", c.colour, "leave the colour grid out");
+  c.importVdb
+      ->add_option("--colour-error", c.colourMaxError,
+                   "bound on each colour channel's error in the file, 0..255 sRGB codes "
+                   "(default: 0, lossless)")
+      ->check(CLI::Range(0, 255));
 }
 
 void addRenderCommand(CLI::App& app, RenderCommand& c) {

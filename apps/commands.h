@@ -22,6 +22,9 @@ struct VdbCommands {
   std::string gridType = "bool";  // export
   std::string memory;             // all three: the bound on what the expansion or the reader takes
   bool vdb = false, force = false;
+  bool colour = true;                 // export, import: off with --no-colour
+  std::string colourGrid = "colour";  // import: the Vec3 grid of the voxels' colours
+  int colourMaxError = 0;             // import
   bool chosen() const { return stats->parsed() || exportVdb->parsed() || importVdb->parsed(); }
 };
 // stats, export --vdb and import --vdb.

@@ -10,6 +10,7 @@
 #include "apps/commands.h"
 #include "core/dag.h"
 #include "core/error.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact_walk.h"
 #include "formats/file_io.h"
 #include "formats/stats.h"
@@ -37,7 +38,7 @@ int runStats(const std::string& path, bool json, uint64_t memoryLimit,
 }
 
 int runExportVdb(const std::string& in, const std::string& out, VdbGridType type,
-                 uint64_t memoryLimit, bool force) {
+                 uint64_t memoryLimit, bool force, bool withColour) {
   refuseToReplace(out, force);
   // A compact file's voxels come from its levels in place, never from its plain DAG.
   const SvdagFile file = SvdagFile::open(in, false);
@@ -45,25 +46,35 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
   const bool compact = !c.compactLevels.empty();
   const TreeCounts counts =
       compact ? countCompactTree(c.dag.depth, c.compactLevels) : countTree(c.dag);
-  checkExpansionFits(in, "export", exportVdbBytes(counts, c.dag.depth, type), memoryLimit);
+  const bool coloured = withColour && c.colour;
+  checkExpansionFits(
+      in, "export",
+      exportVdbBytes(counts, c.dag.depth, type, coloured ? c.colour->cellCount(c.dag.depth) : 0),
+      memoryLimit);
   const VoxelSet voxels =
       compact ? decodeCompactDag(c.dag.depth, c.compactLevels) : decodeDag(c.dag);
+  const std::vector<Srgb8> colours =
+      coloured ? c.colour->levelColours(c.dag.depth) : std::vector<Srgb8>{};
   file.throwIfChanged();
-  exportVdb(voxels, file.contents().transform, out, "svodag", type);
+  exportVdb(voxels, file.contents().transform, out, "svodag", type, colours);
   return 0;
 }
 
-int runImportVdb(const std::string& in, const std::string& out, const std::string& gridName,
-                 uint64_t memoryLimit, bool force) {
-  refuseToReplace(out, force);
+int runImportVdb(const VdbCommands& c, uint64_t memoryLimit) {
+  refuseToReplace(c.out, c.force);
   // OpenVDB opens the file by its path: checked here first, so that a FIFO
   // or a device is refused rather than waited on or read forever.
-  { const InputFile input(in); }
-  const ImportedVolume volume = importVdb(
-      in, gridName.empty() ? std::nullopt : std::optional<std::string>(gridName), memoryLimit);
-  const uint64_t voxels = writeImportedVolume(volume, in, out);
-  std::fprintf(stderr, "%s: %llu voxels from %s\n", out.c_str(),
-               static_cast<unsigned long long>(voxels), in.c_str());
+  { const InputFile input(c.in); }
+  const auto named = [](const std::string& name) {
+    return name.empty() ? std::nullopt : std::optional<std::string>(name);
+  };
+  const ImportedVolume volume = importVdb(c.in, named(c.gridName), memoryLimit,
+                                          c.colour ? named(c.colourGrid) : std::nullopt);
+  const uint64_t voxels = writeImportedVolume(volume, c.in, c.out, c.colourMaxError);
+  std::fprintf(
+      stderr, "%s: %llu voxels from %s%s\n", c.out.c_str(), static_cast<unsigned long long>(voxels),
+      c.in.c_str(),
+      volume.colours.empty() ? "" : (", coloured by grid '" + volume.colourGridName + "'").c_str());
   return 0;
 }
 
@@ -81,8 +92,9 @@ int main(int argc, char** argv) {
         c.memory.empty() ? defaultMemoryBudget() : parseByteSize(c.memory, "--memory");
     if (*c.stats) return runStats(c.path, c.json, memoryLimit, c.colourReference);
     if (*c.exportVdb)
-      return runExportVdb(c.in, c.out, parseVdbGridType(c.gridType), memoryLimit, c.force);
-    return runImportVdb(c.in, c.out, c.gridName, memoryLimit, c.force);
+      return runExportVdb(c.in, c.out, parseVdbGridType(c.gridType), memoryLimit, c.force,
+                          c.colour);
+    return runImportVdb(c, memoryLimit);
   } catch (...) {
     return reportFailure();
   }

@@ -47,9 +47,13 @@ uint64_t exportVdbBytes(const DagView& dag, VdbGridType type) {
   return exportVdbBytes(countTree(dag), dag.depth, type);
 }
 
-uint64_t exportVdbBytes(const TreeCounts& counts, int depth, VdbGridType type) {
+uint64_t exportVdbBytes(const TreeCounts& counts, int depth, VdbGridType type,
+                        uint64_t colouredVoxels) {
   const double bricks = double(counts.svoNodesPerLevel.back());
-  return saturatingSum({bricks * sizeof(Brick), double(vdbGridBytes(counts, depth, type))});
+  const double colour =
+      colouredVoxels ? double(vdbColourGridBytes(counts, depth)) + 3.0 * double(colouredVoxels)
+                     : 0.0;
+  return saturatingSum({bricks * sizeof(Brick), double(vdbGridBytes(counts, depth, type)), colour});
 }
 
 uint64_t statsBytes(const DagView& dag) {

@@ -57,7 +57,9 @@ DagStats computeStats(const SvdagContents& file, const std::string& name,
 //   stats: the bricks, then the largest of: the octree and its largest
 //   encoding, the DAG encoding, the MaskGrid.
 uint64_t exportVdbBytes(const DagView& dag, VdbGridType type);
-uint64_t exportVdbBytes(const TreeCounts& counts, int depth, VdbGridType type);
+// With `colouredVoxels`, the colour grid and those voxels' colours too.
+uint64_t exportVdbBytes(const TreeCounts& counts, int depth, VdbGridType type,
+                        uint64_t colouredVoxels = 0);
 uint64_t statsBytes(const DagView& dag);
 // Error(Usage) "WHAT: TASK would need about 4.5 TB of memory; the limit is
 // 8.0 GB (--memory raises it)" when `bytes` > `limit`.

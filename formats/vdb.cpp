@@ -4,6 +4,7 @@
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cmath>
@@ -68,10 +69,29 @@ typename GridT::Ptr makeGrid(const VoxelSet& voxels, const WorldTransform& trans
   return grid;
 }
 
-void writeGrid(const openvdb::GridBase::Ptr& grid, const std::string& path) {
+// The colour grid beside `mask`: its transform and metadata, the colours
+// (in the voxels' Morton order, the order forEachVoxelInLeaves visits them)
+// in linear light.
+openvdb::Vec3SGrid::Ptr makeColourGrid(const openvdb::GridBase& mask, const VoxelSet& voxels,
+                                       std::span<const Srgb8> colours) {
+  auto grid = openvdb::Vec3SGrid::create(openvdb::Vec3f(0, 0, 0));
+  grid->setName(kVdbColourGrid);
+  grid->setTransform(mask.transform().copy());
+  grid->setGridClass(openvdb::GRID_UNKNOWN);
+  grid->insertMeta("svodag_colour", openvdb::StringMetadata("linear"));
+  size_t next = 0;
+  forEachVoxelInLeaves(*grid, voxels, [&](auto& leaf, openvdb::Index offset) {
+    const Srgb8& c = colours[next++];
+    leaf.setValueOn(offset,
+                    openvdb::Vec3f(srgb8ToLinear(c[0]), srgb8ToLinear(c[1]), srgb8ToLinear(c[2])));
+  });
+  return grid;
+}
+
+void writeGrid(const openvdb::GridPtrVec& grids, const std::string& path) {
   try {
     openvdb::io::File file(path);
-    file.write({grid});
+    file.write(grids);
     file.close();
   } catch (const openvdb::Exception& e) {
     throw Error(ErrorKind::Io, path + ": OpenVDB could not write the grid: " + e.what());
@@ -115,14 +135,25 @@ uint64_t vdbGridBytes(const TreeCounts& counts, int depth, VdbGridType type) {
                                    : gridBytes<openvdb::MaskGrid>(nodes, depth);
 }
 
+uint64_t vdbColourGridBytes(const TreeCounts& counts, int depth) {
+  return gridBytes<openvdb::Vec3SGrid>(counts.svoNodesPerLevel, depth);
+}
+
 void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const std::string& path,
-               const std::string& gridName, VdbGridType type) {
+               const std::string& gridName, VdbGridType type, std::span<const Srgb8> colours) {
   checkCanonical(voxels, "OpenVDB export");
+  if (!colours.empty() && colours.size() != voxels.voxelCount())
+    throw Error(ErrorKind::Internal, path + ": " + std::to_string(colours.size()) +
+                                         " colours for " + std::to_string(voxels.voxelCount()) +
+                                         " voxels");
   const std::string temporary = path + ".tmp-" + std::to_string(::getpid());
+  openvdb::GridPtrVec grids;
   if (type == VdbGridType::Bool)
-    writeGrid(makeGrid<openvdb::BoolGrid>(voxels, transform, gridName, path), temporary);
+    grids.push_back(makeGrid<openvdb::BoolGrid>(voxels, transform, gridName, path));
   else
-    writeGrid(makeGrid<openvdb::MaskGrid>(voxels, transform, gridName, path), temporary);
+    grids.push_back(makeGrid<openvdb::MaskGrid>(voxels, transform, gridName, path));
+  if (!colours.empty()) grids.push_back(makeColourGrid(*grids[0], voxels, colours));
+  writeGrid(grids, temporary);
   // OpenVDB writes through a stream; flush its bytes to disk before the rename.
   const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
   const bool flushed = fd >= 0 && ::fsync(fd) == 0;
@@ -144,7 +175,7 @@ VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
   auto grid = makeGrid<openvdb::MaskGrid>(voxels, transform, "svodag", scratchPath);
   VdbSizes sizes;
   sizes.memUsageBytes = grid->memUsage();
-  writeGrid(grid, scratchPath);
+  writeGrid({grid}, scratchPath);
   sizes.fileBytes = std::filesystem::file_size(scratchPath);
   std::filesystem::remove(scratchPath);
   return sizes;
@@ -230,11 +261,69 @@ class PipeReader {
   bool ended_ = false;
 };
 
+// The colour grid's value at each voxel of the mask, held to importVdb's
+// rules: 16-bit linear light.
+class ColourLookup {
+ public:
+  ColourLookup(const openvdb::GridBase::Ptr& grid, const openvdb::GridBase& mask,
+               const std::string& path)
+      : where_(path + ": grid '" + grid->getName() + "'"), maskName_(mask.getName()) {
+    if (auto s = openvdb::gridPtrCast<openvdb::Vec3SGrid>(grid))
+      single_.emplace(s->getConstAccessor()), singleGrid_ = s;
+    else if (auto d = openvdb::gridPtrCast<openvdb::Vec3DGrid>(grid))
+      twice_.emplace(d->getConstAccessor()), doubleGrid_ = d;
+    else
+      throw Error(ErrorKind::Input, where_ + ": type '" + grid->type() +
+                                        "' is not a colour grid (want vec3s or vec3d)");
+    if (grid->transform() != mask.transform())
+      throw Error(ErrorKind::Input, where_ + ": its transform is not grid '" + maskName_ +
+                                        "''s, so its voxels are not the mask's");
+  }
+
+  std::array<uint16_t, 3> at(const openvdb::Coord& c) {
+    openvdb::Vec3d value;
+    bool active = false;
+    if (single_) {
+      openvdb::Vec3f v;
+      active = single_->probeValue(c, v);
+      value = openvdb::Vec3d(v);
+    } else {
+      active = twice_->probeValue(c, value);
+    }
+    if (!active)
+      throw Error(ErrorKind::Input, where_ + ": no colour at voxel " + text(c) + " of grid '" +
+                                        maskName_ +
+                                        "' (every voxel of the mask needs an active colour)");
+    std::array<uint16_t, 3> linear;
+    for (int k = 0; k < 3; ++k) {
+      if (!std::isfinite(value[k]) || value[k] < 0)
+        throw Error(ErrorKind::Input,
+                    where_ + ": the colour at voxel " + text(c) + " is (" +
+                        std::to_string(value[0]) + ", " + std::to_string(value[1]) + ", " +
+                        std::to_string(value[2]) + "), where each channel must be finite and >= 0");
+      linear[size_t(k)] = uint16_t(std::lround(std::min(value[k], 1.0) * 65535));
+    }
+    return linear;
+  }
+
+ private:
+  static std::string text(const openvdb::Coord& c) {
+    return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " +
+           std::to_string(c.z()) + ")";
+  }
+  std::string where_, maskName_;
+  openvdb::Vec3SGrid::ConstPtr singleGrid_;  // keep the grids the accessors read alive
+  openvdb::Vec3DGrid::ConstPtr doubleGrid_;
+  std::optional<openvdb::Vec3SGrid::ConstAccessor> single_;
+  std::optional<openvdb::Vec3DGrid::ConstAccessor> twice_;
+};
+
 // What the child does: the old importVdb, with its output sent as records.
 void readGridInChild(const std::string& path, const std::optional<std::string>& gridName,
-                     uint64_t memoryLimit, PipeWriter& out) {
+                     uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
+                     PipeWriter& out) {
   initializeOpenVdb();
-  openvdb::GridBase::Ptr grid;
+  openvdb::GridBase::Ptr grid, colour;
   try {
     openvdb::io::File file(path);
     file.open();
@@ -247,7 +336,15 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
       if (!grids || grids->empty())
         throw Error(ErrorKind::Input, path + ": the file holds no grids");
       grid = (*grids)[0];
+      // The first other than the colour grid (OpenVDB lists them by name: "colour" < "svodag").
+      for (const openvdb::GridBase::Ptr& g : *grids)
+        if (colourGrid && g && g->getName() != *colourGrid) {
+          grid = g;
+          break;
+        }
     }
+    if (grid && colourGrid && grid->getName() != *colourGrid && file.hasGrid(*colourGrid))
+      colour = file.readGrid(*colourGrid);
     file.close();
   } catch (const openvdb::Exception& e) {
     throw Error(ErrorKind::Input, corrupt(path, std::string("OpenVDB: ") + e.what()));
@@ -270,8 +367,11 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
-  // Active tiles expand to voxels, 8 bytes each on their way: refuse what would not fit.
-  if (double(grid->activeVoxelCount()) * 8 > double(memoryLimit))
+  std::optional<ColourLookup> colours;
+  if (colour) colours.emplace(colour, *grid, path);
+  // Active tiles expand to voxels, 8 bytes each on their way (16 with a
+  // colour): refuse what would not fit.
+  if (double(grid->activeVoxelCount()) * (colours ? 16 : 8) > double(memoryLimit))
     throw Error(ErrorKind::Usage, where + ": " + std::to_string(grid->activeVoxelCount()) +
                                       " active voxels would need more than the limit of " +
                                       std::to_string(memoryLimit >> 20) +
@@ -317,16 +417,21 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
   out.value(transform.voxelSize);
   for (int a = 0; a < 3; ++a) out.value(transform.origin[a]);
   out.text(grid->getName());
+  out.value(uint8_t(colours ? 1 : 0));
+  if (colours) out.text(colour->getName());
 
   std::vector<uint64_t> keys;
+  std::vector<std::array<uint16_t, 3>> linear;  // the keys' colours
   keys.reserve(kKeysPerRecord);
   uint64_t sent = 0;
   auto flush = [&] {
     out.value('K');
     out.value(uint32_t(keys.size()));
     out.bytes(keys.data(), keys.size() * sizeof(uint64_t));
+    if (colours) out.bytes(linear.data(), linear.size() * sizeof(linear[0]));
     sent += keys.size();
     keys.clear();
+    linear.clear();
   };
   const int64_t side = int64_t{1} << depth;
   auto addVoxel = [&](const openvdb::Coord& c) {
@@ -340,6 +445,7 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
                                     std::to_string(c.y()) + ", " + std::to_string(c.z()) +
                                     ") lies outside the grid's active bounding box"));
     keys.push_back(mortonEncode({uint32_t(local[0]), uint32_t(local[1]), uint32_t(local[2])}));
+    if (colours) linear.push_back(colours->at(c));
     if (keys.size() == kKeysPerRecord) flush();
   };
   const bool known = grid->apply<openvdb::GridTypes>([&](const auto& typed) {
@@ -370,7 +476,8 @@ uint64_t mappedBytes() {
 }
 
 [[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName,
-                            uint64_t memoryLimit, int fd) {
+                            uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
+                            int fd) {
   // One thread: a forked child has none of the parent's worker threads.
   tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
   // A corrupt size fails an allocation here instead of growing past the limit.
@@ -381,7 +488,7 @@ uint64_t mappedBytes() {
   int kind = 0;
   std::string message;
   try {
-    readGridInChild(path, gridName, memoryLimit, out);
+    readGridInChild(path, gridName, memoryLimit, colourGrid, out);
     ::_exit(0);
   } catch (const Error& e) {
     kind = int(e.kind() == ErrorKind::Internal ? ErrorKind::Input : e.kind());
@@ -411,10 +518,36 @@ std::string describeEnd(int status) {
   return "the reader stopped early with exit status " + std::to_string(WEXITSTATUS(status));
 }
 
+// A grid's name is the file's bytes, and goes into the DAG's JSON metadata:
+// bad UTF-8 becomes U+FFFD.
+std::string validUtf8(const std::string& name) {
+  return nlohmann::json::parse(
+             nlohmann::json(name).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
+      .get<std::string>();
+}
+
+// The keys in ascending order, each once, their colours with them: the
+// voxels' Morton order, the set's.
+void sortWithColours(std::vector<uint64_t>& keys, std::vector<std::array<uint16_t, 3>>& colours) {
+  std::vector<uint64_t> order(keys.size());
+  for (uint64_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](uint64_t a, uint64_t b) { return keys[a] != keys[b] ? keys[a] < keys[b] : a < b; });
+  std::vector<uint64_t> sortedKeys;
+  std::vector<std::array<uint16_t, 3>> sortedColours;
+  sortedKeys.reserve(keys.size());
+  sortedColours.reserve(keys.size());
+  for (uint64_t i : order)
+    if (sortedKeys.empty() || sortedKeys.back() != keys[i])
+      sortedKeys.push_back(keys[i]), sortedColours.push_back(colours[i]);
+  keys = std::move(sortedKeys);
+  colours = std::move(sortedColours);
+}
+
 }  // namespace
 
 ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName,
-                         uint64_t memoryLimit) {
+                         uint64_t memoryLimit, const std::optional<std::string>& colourGrid) {
   {
     // Not the file's content: a missing or unreadable file is an I/O error.
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -432,13 +565,14 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   }
   if (child == 0) {
     ::close(fds[0]);
-    childMain(path, gridName, memoryLimit, fds[1]);
+    childMain(path, gridName, memoryLimit, colourGrid, fds[1]);
   }
   ::close(fds[1]);
 
   ImportedVolume out;
   std::vector<uint64_t> keys;
-  bool haveHeader = false, done = false;
+  std::vector<std::array<uint16_t, 3>> colours;  // with the keys, when coloured
+  bool haveHeader = false, done = false, coloured = false;
   std::optional<Error> childError;
   std::string fault;  // the stream broke its own rules
   PipeReader in(fds[0], path);
@@ -451,12 +585,13 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
             !in.value(out.transform.origin[0]) || !in.value(out.transform.origin[1]) ||
             !in.value(out.transform.origin[2]) || !in.text(out.gridName))
           break;
+        uint8_t hasColour = 0;
+        if (!in.value(hasColour) || hasColour > 1 || (hasColour && !in.text(out.colourGridName)))
+          break;
+        coloured = hasColour == 1;
         // The name is the file's bytes, and goes into the DAG's JSON metadata: bad UTF-8 becomes
         // U+FFFD.
-        out.gridName = nlohmann::json::parse(
-                           nlohmann::json(out.gridName)
-                               .dump(-1, ' ', false, nlohmann::json::error_handler_t::replace))
-                           .get<std::string>();
+        out.gridName = validUtf8(out.gridName);
         if (depth < kMinDepth || depth > kMaxDepth) fault = "depth " + std::to_string(depth);
         out.voxels.depth = depth;
         haveHeader = true;
@@ -470,6 +605,10 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
         const size_t at = keys.size();
         keys.resize(at + n);
         if (!in.bytes(keys.data() + at, n * sizeof(uint64_t))) break;
+        if (coloured) {
+          colours.resize(at + n);
+          if (!in.bytes(colours.data() + at, n * sizeof(colours[0]))) break;
+        }
       } else if (tag == 'D' && haveHeader) {
         uint64_t sent = 0;
         if (!in.value(sent)) break;
@@ -502,6 +641,11 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     throw Error(ErrorKind::Input,
                 corrupt(path, !exitedWell ? describeEnd(status)
                                           : "the reader's output broke off: " + fault));
+  if (coloured) {
+    out.colourGridName = validUtf8(out.colourGridName);
+    sortWithColours(keys, colours);
+    out.colours = std::move(colours);
+  }
   out.voxels = voxelSetFromKeys(out.voxels.depth, std::move(keys));
   return out;
 }

@@ -123,7 +123,11 @@ BuildReport mergePlanned(const MergePlanOptions& options);
 // The active voxels of an OpenVDB grid, as importVdb (formats/vdb.h, in
 // svodag::vdb, which the pipeline does not link) read them from vdbPath, as
 // a .svdag file with the same world transform; returns the voxel count.
+// With the grid's colours, the file has colour levels (each channel within
+// `colourMaxError`, 0..255; 0: lossless).
 uint64_t writeImportedVolume(const ImportedVolume& volume, const std::string& vdbPath,
-                             const std::string& output);
+                             const std::string& output, int colourMaxError = 0);
+// --colour-error: each channel's bound, in 8-bit codes (Error Usage outside 0..255).
+void checkColourError(int error);
 
 }  // namespace svodag

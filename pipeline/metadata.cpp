@@ -77,14 +77,19 @@ std::string buildMetadata(const BuildOptions& options, const std::vector<SourceF
 }
 
 std::string importMetadata(const std::vector<SourceFile>& sources, int depth, double voxelSize,
-                           const std::string& gridName, uint64_t voxels) {
-  const nlohmann::json meta = {
+                           const std::string& gridName, uint64_t voxels,
+                           const std::string& colourGridName, int colourMaxError) {
+  nlohmann::json meta = {
       {"tool", "svodag"},
       {"tool_version", SVODAG_VERSION},
       {"sources", describeSources(sources)},
       {"parameters", {{"depth", depth}, {"voxel_size", voxelSize}, {"openvdb_grid", gridName}}},
       {"statistics", {{"voxels", voxels}}},
   };
+  if (!colourGridName.empty()) {
+    meta["parameters"]["openvdb_colour_grid"] = colourGridName;
+    meta["parameters"]["colour_error"] = colourMaxError;
+  }
   return jsonText(meta);
 }
 

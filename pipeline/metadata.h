@@ -28,9 +28,11 @@ std::vector<SourceFile> sourcesAt(const std::vector<std::string>& paths);
 std::string buildMetadata(const BuildOptions& options, const std::vector<SourceFile>& sources,
                           int depth, const WorldTransform& transform, uint64_t triangles,
                           uint64_t skipped, uint64_t voxels);
-// An OpenVDB grid's import: its file, and the grid by name.
+// An OpenVDB grid's import: its file, and the grid by name; with a colour
+// grid (named, not empty), its name and the colour error too.
 std::string importMetadata(const std::vector<SourceFile>& sources, int depth, double voxelSize,
-                           const std::string& gridName, uint64_t voxels);
+                           const std::string& gridName, uint64_t voxels,
+                           const std::string& colourGridName = "", int colourMaxError = 0);
 
 // voxels -> octree -> minimal DAG -> file; `report`, when given, gets the node counts.
 uint64_t writeVoxels(const std::string& output, const VoxelSet& voxels,

@@ -27,6 +27,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/vdb_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
@@ -57,7 +58,8 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/service/viewer_test.cpp
 )
 target_link_libraries(svodag_tests PRIVATE svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
-  OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main)
+  OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main
+  OpenVDB::openvdb)  # vdb_colour_test.cpp writes hostile grids
 # lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).
 set_source_files_properties(${PROJECT_SOURCE_DIR}/render/lanes_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -40,4 +40,24 @@ grep -q "has no lossless colour to compare with" "$work/err" || fail "lossy refe
 cmp "$work/again.svdag" "$lossless" || fail "convert plain changed a lossless colour file"
 [ "$(exit_of "$svodag" convert "$lossless" -o "$work/c.svdag" --encoding compact)" = 2 ] || fail "convert compact"
 [ ! -e "$work/c.svdag" ] || fail "convert compact left a file"
+# OpenVDB: export writes the colours as a Vec3 grid beside the mask, import
+# reads them back (docs/format.md, section 10); a second trip gives the
+# first's bytes; --colour-error and --no-colour are honoured.
+mkdir -p "$work/one" "$work/two"
+"$svodag" export --vdb "$lossless" "$work/one/c.vdb"
+"$svodag" import --vdb "$work/one/c.vdb" -o "$work/one/c.svdag" 2>"$work/err"
+grep -q "coloured by grid 'colour'" "$work/err" || fail "import --vdb: $(cat "$work/err")"
+"$svodag" verify "$work/one/c.svdag" | grep -q "colour lossless" || fail "import --vdb: no colour"
+"$svodag" export --vdb "$work/one/c.svdag" "$work/two/c.vdb"
+"$svodag" import --vdb "$work/two/c.vdb" -o "$work/two/c.svdag" 2>/dev/null
+cmp "$work/one/c.svdag" "$work/two/c.svdag" || fail "a second VDB round trip changed the file"
+"$svodag" import --vdb "$work/one/c.vdb" --colour-error 3 -o "$work/c3.svdag" 2>/dev/null
+"$svodag" verify "$work/c3.svdag" | grep -q "colour within 3" || fail "import --vdb --colour-error 3"
+"$svodag" import --vdb "$work/one/c.vdb" --no-colour -o "$work/plain.svdag" 2>/dev/null
+"$svodag" export --vdb --no-colour "$lossless" "$work/plain.vdb"
+"$svodag" import --vdb "$work/plain.vdb" -o "$work/plain2.svdag" 2>/dev/null
+for f in plain plain2; do
+  [ "$("$svodag" verify "$work/$f.svdag")" = "$work/$f.svdag: valid (26 voxels, minimal DAG)" ] ||
+    fail "$f: colour without a colour grid"
+done
 echo "colour_file_test: ok"
