@@ -38,8 +38,8 @@ struct SceneScan {
   Bounds bounds;
   uint64_t triangles = 0;
   uint64_t skipped = 0;
-  std::vector<std::string> warnings;  // the readers', per input
-  bool coloured = false;              // a triangle has a colour (read with colour on)
+  std::vector<std::string> warnings;   // the readers', per input
+  bool coloured = false;               // a triangle has a colour (read with colour on)
   std::vector<std::string> sideFiles;  // every input's meshSideFiles, sorted, each once
 };
 

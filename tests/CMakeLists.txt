@@ -27,7 +27,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/svdag_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/vdb_test.cpp
-  ${PROJECT_SOURCE_DIR}/formats/vdb_colour_test.cpp
+  ${PROJECT_SOURCE_DIR}/pipeline/vdb_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/budget_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/colour_build_test.cpp
   ${PROJECT_SOURCE_DIR}/pipeline/build_test.cpp
