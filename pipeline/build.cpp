@@ -146,6 +146,15 @@ void cleanUpWork(const WorkDir& work, bool defaultWork, bool keepWork) {
   }
 }
 
+// A texture (or MTL, glTF buffer) saved over during the build: tiles of
+// two textures. Refused as a changed input is (checkUnchanged).
+void checkSideFilesUnchanged(const WorkDir& work) {
+  if (const std::string changes = sideFileChanges(readText(work.manifest())); !changes.empty())
+    throw Error(ErrorKind::Input, "a file the meshes read changed during the build:\n" + changes +
+                                      "nothing was written, " + work.root() +
+                                      " is kept (give --force to build the files as they are now)");
+}
+
 }  // namespace
 
 // --colour-error: each channel's bound, in 8-bit codes.
@@ -369,6 +378,7 @@ BuildReport build(const BuildOptions& options) {
   const std::unique_ptr<TriangleBins> bins = partitionStage(context, goodInputs, report);
   if (options.planOnly) {
     checkUnchanged(inputs, work);
+    checkSideFilesUnchanged(work);
     report.tiles = writePlan(context, *bins, goodPaths);
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -382,6 +392,7 @@ BuildReport build(const BuildOptions& options) {
   const std::vector<ColourLevelSource> colourLevels = colourMergeStage(context, colourFiles);
   report.coloured = coloured;
   checkUnchanged(inputs, work);
+  checkSideFilesUnchanged(work);
   std::vector<SourceFile> goodSources;
   for (const InputFile* input : goodInputs) goodSources.push_back({input->path(), input->bytes()});
   writeStage(context, merged, colourLevels, goodSources, report);

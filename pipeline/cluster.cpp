@@ -118,7 +118,11 @@ PlannedWork openPlanned(const std::string& workDir, WorkDir::Lock lock,
   if (manifest.empty())
     throw Error(ErrorKind::Usage, workDir + ": no plan here (run svodag plan first)");
   p.options = optionsOfManifest(manifest, p.work->manifest());
-  checkSideFilesUnchanged(manifest, p.work->manifest());
+  if (const std::string changes = sideFileChanges(manifest); !changes.empty())
+    throw Error(ErrorKind::Usage, p.work->manifest() +
+                                      ": a file the planned meshes read is not as it was; what "
+                                      "differs:\n" +
+                                      changes + "run svodag plan again (with --force)");
   BuildOptions& o = p.options;
   o.workDir = workDir;
   // Only a step that holds the lock alone may cut the plan's torn tail.

@@ -46,18 +46,12 @@ nlohmann::json sideFilesJson(const std::vector<SideFile>& files) {
 
 }  // namespace
 
-void checkSideFilesUnchanged(const std::string& manifest, const std::string& path) {
+std::string sideFileChanges(const std::string& manifest) {
   const auto m = nlohmann::json::parse(manifest, nullptr, false);
-  if (!m.is_object() || !m.contains("side_files")) return;
+  if (!m.is_object() || !m.contains("side_files")) return "";
   const nlohmann::json now = sideFilesJson(sideFilesNow(sideFilesOfManifest(manifest)));
-  const std::string differences =
-      manifestDifferences(jsonText(nlohmann::json{{"side_files", m["side_files"]}}),
-                          jsonText(nlohmann::json{{"side_files", now}}));
-  if (!differences.empty())
-    throw Error(ErrorKind::Usage, path +
-                                      ": a file the planned meshes read is not as it was; what "
-                                      "differs:\n" +
-                                      differences + "run svodag plan again (with --force)");
+  return manifestDifferences(jsonText(nlohmann::json{{"side_files", m["side_files"]}}),
+                             jsonText(nlohmann::json{{"side_files", now}}));
 }
 
 std::string manifestJson(const std::vector<InputFile>& inputs,

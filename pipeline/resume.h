@@ -28,10 +28,10 @@ struct SideFile {
 std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths);
 // The side files a manifest names (none when it names none or is no manifest).
 std::vector<std::string> sideFilesOfManifest(const std::string& manifest);
-// A plan's steps read its textures again (tile) or the tiles made from them
-// (merge): Error Usage naming each side file of `manifest` (the file at
-// `path`) that is not as it was.
-void checkSideFilesUnchanged(const std::string& manifest, const std::string& path);
+// The side files of `manifest` that are not as it says, one line each
+// naming the file ("" when none): a build checks them before it writes, a
+// plan's steps (which read the textures again, or tiles made from them) first.
+std::string sideFileChanges(const std::string& manifest);
 
 // What the work directory is for: the inputs as they are now (each
 // checksum read through the descriptor the build reads the file by), the

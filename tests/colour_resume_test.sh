@@ -95,6 +95,22 @@ for side in Map-COL.jpg LeePerrySmith.mtl; do
   cp "$dir/texture.orig" "$dir/Map-COL.jpg"
   cp "$dir/mtl.orig" "$dir/LeePerrySmith.mtl"
 done
+# Saved over during the build (held after the scan): refused before the write.
+rm -rf "$dir/held.svdag" "$dir/held.work"
+SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$mesh" "${grid[@]}" -o "$dir/held.svdag" --work "$dir/held.work" 2>"$dir/err" &
+pid=$!
+until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
+  kill -0 "$pid" 2>/dev/null || fail "held: the build ended before it was held after the scan: $(cat "$dir/err")"
+  sleep 0.02
+done
+printf '\n' >>"$dir/Map-COL.jpg"
+kill -CONT "$pid"
+code=0
+wait "$pid" || code=$?
+[ $code -eq 3 ] && grep -q "changed during the build" "$dir/err" && grep -q "side_files\..*/Map-COL.jpg\.xxh3" "$dir/err" ||
+  fail "a texture saved over during the build: exit $code, $(cat "$dir/err")"
+[ ! -e "$dir/held.svdag" ] || fail "a texture saved over during the build: an output was written"
+cp "$dir/texture.orig" "$dir/Map-COL.jpg"
 finished "$svodag" build "$mesh" "${grid[@]}" -o "$dir/side.svdag" --work "$work" --keep-work ||
   fail "side files as they were: the rerun failed"
 same_colours "$work" "side files as they were"
