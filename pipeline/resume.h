@@ -16,12 +16,30 @@ class Journal;
 class WorkDir;
 struct BuildOptions;
 
+// A file besides the meshes that the build reads (an MTL library, a
+// texture, a glTF buffer or image: meshSideFiles in
+// formats/mesh/triangle_stream.h), as it is now.
+// By its bytes alone, not its time: a texture copied back as it was resumes.
+struct SideFile {
+  std::string path;  // absolute
+  uint64_t bytes = 0;
+  std::string xxh3;  // "missing" when it cannot be read
+};
+std::vector<SideFile> sideFilesNow(const std::vector<std::string>& paths);
+// The side files a manifest names (none when it names none or is no manifest).
+std::vector<std::string> sideFilesOfManifest(const std::string& manifest);
+// The side files of `manifest` that are not as it says, one line each
+// naming the file ("" when none): a build checks them before it writes, a
+// plan's steps (which read the textures again, or tiles made from them) first.
+std::string sideFileChanges(const std::string& manifest);
+
 // What the work directory is for: the inputs as they are now (each
-// checksum read through the descriptor the build reads the file by) and
-// every parameter that changes the output (not threads or memory: they do not).
+// checksum read through the descriptor the build reads the file by), the
+// side files their colour reads, and every parameter that changes the
+// output (not threads or memory: they do not).
 std::string manifestJson(const std::vector<InputFile>& inputs,
                          const std::vector<uint64_t>& checksums, const BuildOptions& o,
-                         int tileDepth);
+                         int tileDepth, const std::vector<SideFile>& sideFiles);
 // Whether two manifests are of the same build but for the tile depth (which
 // does not change the output); `oldTileDepth` gets the earlier one's.
 bool sameBuildButTileDepth(const std::string& before, const std::string& now, int& oldTileDepth);

@@ -329,7 +329,7 @@ class GltfTriangleStream final : public TriangleStream {
       : TriangleStream(source.path),
         colour_(options.colour),
         skipBad_(options.skipBad),
-        sideFilesUnder_(options.sideFilesUnder) {
+        files_{options.sideFilesUnder, {}} {
     load(source);
   }
 
@@ -353,6 +353,7 @@ class GltfTriangleStream final : public TriangleStream {
     return anyColour_ ? &colours_ : nullptr;
   }
   std::vector<TextureRef> textures() const override { return textures_; }
+  std::vector<std::string> filesRead() const override { return files_.read; }
 
  private:
   void load(const MeshSource& source) {
@@ -362,7 +363,7 @@ class GltfTriangleStream final : public TriangleStream {
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
     // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, &sideFilesUnder_});
+    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, &files_});
     // --no-colour decodes no image.
     loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
     std::string bytes;
@@ -452,7 +453,7 @@ class GltfTriangleStream final : public TriangleStream {
   // Under --side-files-under, each buffer's and image's URI (as tinygltf
   // decodes it) is resolved by the one check of side files, naming its index.
   void checkSideFiles(std::string_view json, const std::string& folder) const {
-    if (sideFilesUnder_.empty()) return;
+    if (files_.under.empty()) return;
     const auto document = nlohmann::json::parse(json, nullptr, false);
     if (!document.is_object()) return;  // tinygltf says what is wrong with it
     for (const char* kind : {"buffers", "images"}) {
@@ -463,7 +464,7 @@ class GltfTriangleStream final : public TriangleStream {
         if (!item.is_object() || !item.contains("uri") || !item["uri"].is_string()) continue;
         const std::string uri = item["uri"];
         if (tinygltf::IsDataURI(uri)) continue;
-        resolveSideFile(tinygltf::dlib::urldecode(uri), folder, sideFilesUnder_,
+        resolveSideFile(tinygltf::dlib::urldecode(uri), folder, files_.under,
                         path() + ": " + std::string(kind).substr(0, std::strlen(kind) - 1) + " " +
                             std::to_string(i));
       }
@@ -472,19 +473,20 @@ class GltfTriangleStream final : public TriangleStream {
   // Buffers and images by URI: regular files only (tinygltf's own would wait
   // on a FIFO forever). Under --side-files-under only those beneath it, so
   // that tinygltf's look in the current folder finds nothing outside.
-  static bool fileExists(const std::string& path, void* sideFilesUnder) {
-    const std::string& under = *static_cast<const std::string*>(sideFilesUnder);
+  static bool fileExists(const std::string& path, void* files) {
+    const std::string& under = static_cast<const Files*>(files)->under;
     return under.empty() ? ::access(path.c_str(), F_OK) == 0 : isSideFileUnder(path, under);
   }
   static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
-                            const std::string& path, void* sideFilesUnder) {
+                            const std::string& path, void* files) {
+    Files& f = *static_cast<Files*>(files);
     try {
       out->clear();
-      const std::string& under = *static_cast<const std::string*>(sideFilesUnder);
-      if (!under.empty() && !isSideFileUnder(path, under)) {
+      if (!f.under.empty() && !isSideFileUnder(path, f.under)) {
         *err = "not a regular file under the folder of side files";
         return false;
       }
+      f.read.push_back(path);
       readFileInChunks(
           path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
       return true;
@@ -813,7 +815,12 @@ class GltfTriangleStream final : public TriangleStream {
   std::string loadWarning_;    // tinygltf's
   std::vector<bool> onPath_;   // per node: on the path being walked
   bool colour_, skipBad_;
-  std::string sideFilesUnder_;  // ReadOptions::sideFilesUnder; tinygltf's callbacks read it
+  // What tinygltf's file callbacks read and write: where side files must lie
+  // (ReadOptions::sideFilesUnder), and the buffers and images read.
+  struct Files {
+    std::string under;
+    std::vector<std::string> read;
+  } files_;
   bool anyColour_ = false;
   std::vector<Draw> draws_;
   size_t draw_ = 0;
