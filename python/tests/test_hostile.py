@@ -2,12 +2,14 @@
 arrays, and lying or stalling HTTP servers. Each is a clear svodag.Error,
 never a crash, a hang or a silently wrong array."""
 
+import contextlib
 import ctypes
 import ctypes.util
 import http.server
 import os
 import shutil
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -207,7 +209,7 @@ class Hostile(http.server.BaseHTTPRequestHandler):
 
     protocol_version = "HTTP/1.1"
     modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
-             "silent")
+             "silent", "trickle-headers", "redirect-ftp")
 
     def log_message(self, *args):
         pass
@@ -225,9 +227,20 @@ class Hostile(http.server.BaseHTTPRequestHandler):
             return
         if mode == "silent" and not first:
             time.sleep(3)  # nothing at all, not even the status line
-        if mode == "redirect-file":
+        if mode == "trickle-headers" and not first:
+            # The status line, then one header a byte at a time, each quick:
+            # http.client reads these itself, under no deadline of its own.
+            self.wfile.write(b"HTTP/1.1 206 Partial Content\r\nX-Slow: ")
+            with contextlib.suppress(OSError):  # the reader gave up and shut its socket
+                for _ in range(400):  # 20 s, then it gives up (the test's bound is 10 s)
+                    self.wfile.write(b"x")
+                    self.wfile.flush()
+                    time.sleep(0.05)
+            self.close_connection = True
+            return
+        if mode in ("redirect-file", "redirect-ftp"):
             self.send_response(302)
-            self.send_header("Location", "file:///etc/passwd")
+            self.send_header("Location", "file:///etc/passwd" if mode == "redirect-file" else self.server.ftp)
             self.send_header("Content-Length", "0")
             self.end_headers()
             return
@@ -262,9 +275,12 @@ def hostile(small):
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Hostile)
     server.daemon_threads = True
     server.data = open(small, "rb").read()
+    ftp = socket.create_server(("127.0.0.1", 0))  # connects, never speaks
+    server.ftp = f"ftp://127.0.0.1:{ftp.getsockname()[1]}/x.svdag"
     threading.Thread(target=server.serve_forever, daemon=True).start()
     yield server
     server.shutdown()
+    ftp.close()
 
 
 @pytest.mark.parametrize(
@@ -272,6 +288,7 @@ def hostile(small):
     [
         ("whole", "answered 200 to a range request"),
         ("redirect-file", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("redirect-ftp", "Redirection to url 'ftp://127.0.0.1:.*' is not allowed"),
         ("etag", "the file changed on the server while being read"),
         ("lying-total", "8 bytes follow the last section"),
         ("other-range", r"asked for bytes 80-\d+, got 88-\d+"),
@@ -280,6 +297,7 @@ def hostile(small):
         ("gigantic", None),  # only the bytes asked for are read
         ("stall", r"asked for bytes 80-\d+: no answer within 1 s"),
         ("silent", r"asked for bytes 80-\d+: no answer within 1 s"),
+        ("trickle-headers", r"asked for bytes 80-\d+: no answer within 1 s"),
     ],
     ids=lambda v: v if v in Hostile.modes else "",
 )
@@ -293,7 +311,7 @@ def test_a_lying_or_stalling_server_is_an_error(hostile, small, mode, fault):
         with pytest.raises(svodag.Error, match=fault) as e:
             svodag.open(url, timeout=1).voxels()
         assert e.value.exit_code in (4, 5)
-    assert time.monotonic() - started < 30
+    assert time.monotonic() - started < (10 if mode == "trickle-headers" else 30)
     hostile.mode = ""
     assert np.array_equal(svodag.open(url).voxels(), svodag.open(small).voxels())
 

@@ -5,13 +5,80 @@ from __future__ import annotations
 import http.client
 import re
 import socket
+import threading
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
 from ._errors import IO, error
 
 _CONTENT_RANGE = re.compile(r"bytes (?:(\d+)-(\d+)|\*)/(\d+)")
+
+
+class _Deadline:
+    """Shuts down every socket of one request when its time is up.
+
+    urllib's timeout bounds each socket read alone, and http.client reads the
+    status line and headers itself: a server that sends them a byte at a
+    time would hold the request for hours. Shut down, the read ends at once.
+    """
+
+    def __init__(self, seconds: float):
+        self.expired = False
+        self._sockets = []
+        self._lock = threading.Lock()
+        self._timer = threading.Timer(seconds, self._expire)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _expire(self):
+        with self._lock:
+            self.expired = True
+            for sock in self._sockets:
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+
+    def cancel(self):
+        self._timer.cancel()
+
+    def connection(self, base):
+        """An http.client connection class whose sockets this deadline shuts down."""
+        deadline = self
+
+        class Connection(base):
+            def connect(self):
+                super().connect()
+                with deadline._lock:
+                    deadline._sockets.append(self.sock)
+                    if deadline.expired:
+                        self.sock.shutdown(socket.SHUT_RDWR)
+
+        return Connection
+
+    def opener(self):
+        deadline = self
+
+        class Http(urllib.request.HTTPHandler):
+            def http_open(self, req):
+                return self.do_open(deadline.connection(http.client.HTTPConnection), req)
+
+        class Https(urllib.request.HTTPSHandler):
+            def https_open(self, req):
+                return self.do_open(deadline.connection(http.client.HTTPSConnection), req, context=self._context)
+
+        return urllib.request.build_opener(Http, Https, _HttpRedirects)
+
+
+class _HttpRedirects(urllib.request.HTTPRedirectHandler):
+    """Follows redirects to http(s) only: urllib's own also follows ftp://."""
+
+    def redirect_request(self, req, fp, code, msg, headers, newurl):
+        if urllib.parse.urlsplit(newurl).scheme not in ("http", "https"):
+            raise urllib.error.HTTPError(newurl, code, f"Redirection to url '{newurl}' is not allowed", headers, fp)
+        return super().redirect_request(req, fp, code, msg, headers, newurl)
 
 
 class HttpRanges:
@@ -43,9 +110,20 @@ class HttpRanges:
     def _get(self, offset: int, length: int, first: bool = False):
         asked = f"{offset}-{offset + length - 1}"
         deadline = time.monotonic() + self.timeout
+        watch = _Deadline(self.timeout)
+        try:
+            return self._answer(offset, length, first, asked, deadline, watch)
+        except Exception:
+            if watch.expired:  # whatever the shut-down socket made of it: the time ran out
+                raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO) from None
+            raise
+        finally:
+            watch.cancel()
+
+    def _answer(self, offset: int, length: int, first: bool, asked: str, deadline: float, watch: _Deadline):
         request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
         try:
-            with urllib.request.urlopen(request, timeout=self.timeout) as answer:
+            with watch.opener().open(request, timeout=self.timeout) as answer:
                 status, headers = answer.status, answer.headers
                 if status != 206:  # refused before its body (the whole file, for a 200) is read
                     raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
