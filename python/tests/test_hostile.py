@@ -209,7 +209,7 @@ class Hostile(http.server.BaseHTTPRequestHandler):
 
     protocol_version = "HTTP/1.1"
     modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
-             "silent", "trickle-headers", "redirect-ftp")
+             "silent", "trickle-headers", "redirect-ftp", "total-past-u64", "total-of-5000-digits")
 
     def log_message(self, *args):
         pass
@@ -247,6 +247,7 @@ class Hostile(http.server.BaseHTTPRequestHandler):
         self.send_response(206)
         self.send_header("ETag", '"2"' if mode == "etag" and not first else '"1"')
         total = len(data) + (8 if mode == "lying-total" else 0)
+        total = {"total-past-u64": str(2**64 + 5), "total-of-5000-digits": "1" + "0" * 5000}.get(mode, total)
         start = lo + (8 if mode == "other-range" and not first else 0)
         self.send_header("Content-Range", f"bytes {start}-{hi}/{total}")
         if mode == "longer" and not first:  # no length: the body ends when the connection closes
@@ -288,6 +289,8 @@ def hostile(small):
     [
         ("whole", "answered 200 to a range request"),
         ("redirect-file", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("total-past-u64", "a range answer without a valid Content-Range"),
+        ("total-of-5000-digits", "a range answer without a valid Content-Range"),
         ("redirect-ftp", "Redirection to url 'ftp://127.0.0.1:.*' is not allowed"),
         ("etag", "the file changed on the server while being read"),
         ("lying-total", "8 bytes follow the last section"),

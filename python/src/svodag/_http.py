@@ -13,7 +13,9 @@ import urllib.request
 
 from ._errors import IO, error
 
-_CONTENT_RANGE = re.compile(r"bytes (?:(\d+)-(\d+)|\*)/(\d+)")
+# At most 19 digits: every such number fits the reader's u64 (and int() of a
+# longer one is refused by Python itself, past 4300 digits).
+_CONTENT_RANGE = re.compile(r"bytes (?:(\d{1,19})-(\d{1,19})|\*)/(\d{1,19})")
 
 
 class _Deadline:
