@@ -94,6 +94,13 @@ def test_a_path_with_a_nul_byte_is_refused_not_cut_short(small):
     assert svodag.open(os.fsencode(small)).depth == 6  # a bytes path is a path
 
 
+@pytest.mark.parametrize("url", ["http://[bad/x.svdag", "http://127.0.0.1:99999999999999999999/x.svdag"])
+def test_a_url_that_urllib_cannot_parse_is_an_error_naming_it(url):
+    with pytest.raises(svodag.Error) as e:  # not urllib's ValueError or OverflowError
+        svodag.open(url, timeout=1)
+    assert str(e.value).startswith(url) and e.value.exit_code == 5
+
+
 def test_a_file_truncated_before_a_level_is_read_is_a_change_not_corruption(small, tmp_path):
     path = tmp_path / "t.svdag"
     shutil.copy(small, path)
@@ -209,7 +216,8 @@ class Hostile(http.server.BaseHTTPRequestHandler):
 
     protocol_version = "HTTP/1.1"
     modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
-             "silent", "trickle-headers", "redirect-ftp", "total-past-u64", "total-of-5000-digits")
+             "silent", "trickle-headers", "redirect-ftp", "total-past-u64", "total-of-5000-digits",
+             "redirect-bad-ipv6", "redirect-long-label", "redirect-huge-port")
 
     def log_message(self, *args):
         pass
@@ -238,9 +246,12 @@ class Hostile(http.server.BaseHTTPRequestHandler):
                     time.sleep(0.05)
             self.close_connection = True
             return
-        if mode in ("redirect-file", "redirect-ftp"):
+        locations = {"redirect-file": "file:///etc/passwd", "redirect-ftp": self.server.ftp,
+                     "redirect-bad-ipv6": "http://[bad/x.svdag", "redirect-long-label": f"http://{'a' * 300}.com/",
+                     "redirect-huge-port": "http://127.0.0.1:99999999999999999999/x.svdag"}
+        if mode in locations:
             self.send_response(302)
-            self.send_header("Location", "file:///etc/passwd" if mode == "redirect-file" else self.server.ftp)
+            self.send_header("Location", locations[mode])
             self.send_header("Content-Length", "0")
             self.end_headers()
             return
@@ -289,6 +300,9 @@ def hostile(small):
     [
         ("whole", "answered 200 to a range request"),
         ("redirect-file", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("redirect-bad-ipv6", "x.svdag: Invalid IPv6 URL"),
+        ("redirect-long-label", "x.svdag: encoding with 'idna' codec failed"),
+        ("redirect-huge-port", "x.svdag: .*too large"),
         ("total-past-u64", "a range answer without a valid Content-Range"),
         ("total-of-5000-digits", "a range answer without a valid Content-Range"),
         ("redirect-ftp", "Redirection to url 'ftp://127.0.0.1:.*' is not allowed"),

@@ -123,8 +123,8 @@ class HttpRanges:
             watch.cancel()
 
     def _answer(self, offset: int, length: int, first: bool, asked: str, deadline: float, watch: _Deadline):
-        request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
         try:
+            request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
             with watch.opener().open(request, timeout=self.timeout) as answer:
                 status, headers = answer.status, answer.headers
                 if status != 206:  # refused before its body (the whole file, for a 200) is read
@@ -138,6 +138,8 @@ class HttpRanges:
                     self._identity = e.headers.get("ETag") or e.headers.get("Last-Modified")
                     return (self._get(0, size)[0] if size else b""), size
             raise error(f"{self.url}: HTTP {e.code} {e.reason}", IO) from None
+        except (ValueError, OverflowError) as e:  # a URL (or a redirect's) urllib cannot parse or reach
+            raise error(f"{self.url}: {e}", IO) from None
         except (urllib.error.URLError, OSError, http.client.HTTPException) as e:
             if isinstance(getattr(e, "reason", e), (socket.timeout, TimeoutError)):
                 raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO) from None
