@@ -1,7 +1,10 @@
 #include "cells.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
+#include <map>
+#include <unordered_map>
 
 #include "render/compact_tree.h"
 
@@ -117,7 +120,109 @@ void walk(const LoadedLevels& dag, int level, const CellBox& box, Emit&& emit) {
   });
 }
 
+// kBrickBitsAt[a][s]: the bits of a brick whose offset on axis a is in the set s (bit i: offset i).
+constexpr auto kBrickBitsAt = [] {
+  std::array<std::array<uint64_t, 16>, 3> bits{};
+  for (int a = 0; a < 3; ++a)
+    for (unsigned set = 0; set < 16; ++set)
+      for (int b = 0; b < 64; ++b) {
+        const int offset = a == 0 ? brickX(b) : a == 1 ? brickY(b) : brickZ(b);
+        if (set >> offset & 1) bits[size_t(a)][set] |= uint64_t{1} << b;
+      }
+  return bits;
+}();
+
+// The cells of `level` below tree nodes, each distinct node counted once,
+// and once per part of it a box takes: a box's faces cut the nodes along
+// them in a few ways, so a plane through 2^40 nodes costs a few per level.
+template <class Tree>
+class CellCounter {
+ public:
+  CellCounter(const Tree& tree, int depth, int level, uint64_t limit)
+      : tree_(tree),
+        depth_(depth),
+        level_(level),
+        limit_(limit),
+        whole_(size_t(level)),
+        part_(size_t(level)) {}
+
+  // The cells of `level` below `node` of tree level l inside `part`, the
+  // box in the node's own cells (clipped to them, not empty); once past the
+  // limit, some number past it.
+  uint64_t inBox(int l, typename Tree::Ref node, const CellBox& part) {
+    const int64_t size = int64_t{1} << (level_ - l);
+    bool whole = true;
+    for (int a = 0; a < 3; ++a) whole = whole && part.lo[a] == 0 && part.hi[a] == size;
+    if (whole) return below(l, node);
+    if (l == depth_ - 2 && level_ == depth_) {  // a brick's voxels: its bits inside the part
+      uint64_t inside = ~uint64_t{0};
+      for (int a = 0; a < 3; ++a) {
+        unsigned offsets = 0;  // bit i: offset i is inside
+        for (int i = 0; i < 4; ++i) offsets |= unsigned(i >= part.lo[a] && i < part.hi[a]) << i;
+        inside &= kBrickBitsAt[size_t(a)][offsets];
+      }
+      return uint64_t(std::popcount(uint64_t(node) & inside));
+    }
+    const PartKey key{uint64_t(node), part.lo[0], part.lo[1], part.lo[2],
+                      part.hi[0],     part.hi[1], part.hi[2]};
+    if (auto it = part_[size_t(l)].find(key); it != part_[size_t(l)].end()) return it->second;
+    const uint32_t mask = tree_.mask(l, node);
+    const int64_t half = size / 2;
+    uint64_t n = 0;
+    for (int o = 0; o < 8 && n <= limit_; ++o) {
+      if (!(mask >> o & 1)) continue;
+      const int64_t at[3] = {(o & 1) * half, (o >> 1 & 1) * half, (o >> 2 & 1) * half};
+      CellBox child;
+      bool empty = false;
+      for (int a = 0; a < 3; ++a) {
+        child.lo[a] = std::clamp<int64_t>(part.lo[a] - at[a], 0, half);
+        child.hi[a] = std::clamp<int64_t>(part.hi[a] - at[a], 0, half);
+        empty = empty || child.lo[a] >= child.hi[a];
+      }
+      if (empty) continue;
+      n += l + 1 == level_ ? 1 : inBox(l + 1, tree_.child(l, node, mask, o), child);
+    }
+    if (n <= limit_) part_[size_t(l)].emplace(key, n);  // a count cut short is not kept
+    return n;
+  }
+
+ private:
+  uint64_t below(int l, typename Tree::Ref node) {
+    const uint32_t mask = tree_.mask(l, node);
+    if (l + 1 == level_) return uint64_t(std::popcount(mask));
+    // Bricks and their bytes: at most 64 cells, counted as they come.
+    const bool brick = l >= depth_ - 2;
+    if (!brick)
+      if (auto it = whole_[size_t(l)].find(node); it != whole_[size_t(l)].end()) return it->second;
+    uint64_t n = 0;
+    for (int o = 0; o < 8; ++o)
+      if (mask >> o & 1) n += below(l + 1, tree_.child(l, node, mask, o));
+    if (!brick) whole_[size_t(l)].emplace(node, n);
+    return n;
+  }
+
+  using PartKey = std::array<uint64_t, 7>;  // the node, then its part's corners
+  const Tree& tree_;
+  int depth_, level_;
+  uint64_t limit_;
+  std::vector<std::unordered_map<typename Tree::Ref, uint64_t>> whole_;  // per tree level
+  std::vector<std::map<PartKey, uint64_t>> part_;                        // per tree level
+};
+
 }  // namespace
+
+uint64_t countCells(const LoadedLevels& dag, int level, const CellBox& box, uint64_t limit) {
+  return onTree(dag, [&](const auto& tree) {
+    const int64_t n = int64_t{1} << level;
+    CellBox part;
+    for (int a = 0; a < 3; ++a) {
+      part.lo[a] = std::clamp<int64_t>(box.lo[a], 0, n);
+      part.hi[a] = std::clamp<int64_t>(box.hi[a], 0, n);
+      if (part.lo[a] >= part.hi[a]) return uint64_t{0};
+    }
+    return CellCounter(tree, dag.depth, level, limit).inBox(0, tree.root(), part);
+  });
+}
 
 void appendCells(const LoadedLevels& dag, int level, const CellBox& box,
                  std::vector<int32_t>& xyz) {

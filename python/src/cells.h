@@ -33,6 +33,11 @@ inline int levelsFor(int level, int depth) { return level <= depth - 2 ? level :
 
 // Appends x, y, z of every occupied cell in `box`, in Morton order.
 void appendCells(const LoadedLevels& dag, int level, const CellBox& box, std::vector<int32_t>& xyz);
+// The number of cells appendCells gives, found without listing them: a
+// subtree wholly inside `box` is counted once per distinct node, so a small
+// DAG of many voxels is counted in the time of its nodes. Stops once the
+// count passes `limit` (a box cutting through many nodes costs their number).
+uint64_t countCells(const LoadedLevels& dag, int level, const CellBox& box, uint64_t limit);
 // Sets dense[((x-lo.x) * ny + (y-lo.y)) * nz + (z-lo.z)] = 1 for every occupied cell in `box`.
 void markCells(const LoadedLevels& dag, int level, const CellBox& box, uint8_t* dense);
 // out[i]: whether cell cells[i] of `level` is occupied; false outside the grid.

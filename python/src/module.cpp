@@ -78,6 +78,10 @@ size_t rowCount(const Rows& rows, const char* what) {
   return size_t(rows.shape(0));
 }
 
+long double machineMemory() {
+  return (long double)sysconf(_SC_PHYS_PAGES) * (long double)sysconf(_SC_PAGESIZE);
+}
+
 class NativeDag {
  public:
   explicit NativeDag(std::unique_ptr<LevelReader> reader) : reader_(std::move(reader)) {}
@@ -140,8 +144,30 @@ class NativeDag {
     load(levelsFor(level, reader_->depth()));
     auto* xyz = new std::vector<int32_t>();
     py::capsule owner(xyz, [](void* p) { delete static_cast<std::vector<int32_t>*>(p); });
-    // Every voxel: their number is known, so the rows are written once, never moved.
-    if (level == reader_->depth() && !boxArg) xyz->reserve(3 * reader_->voxelCount());
+    // Refused before listing: more rows than the machine's memory (a tiny
+    // DAG can hold 2^63 voxels). Counted only where the cells could be that
+    // many: no more than the box's, nor (all levels read and checked) the voxels.
+    long double bound = 1;
+    for (int a = 0; a < 3; ++a)
+      bound *= (long double)std::max<int64_t>(
+          0, std::min(box.hi[a], int64_t{1} << level) - std::max(box.lo[a], int64_t{0}));
+    if (level >= reader_->depth() - 1) bound = std::min(bound, (long double)reader_->voxelCount());
+    const long double memory = machineMemory(), rowBytes = 3 * sizeof(int32_t);
+    if (bound * rowBytes > memory) {
+      py::gil_scoped_release release;
+      const uint64_t cells = countCells(levels(), level, box, uint64_t(memory / rowBytes));
+      if ((long double)cells * rowBytes > memory)
+        throw Error(ErrorKind::Limit, reader_->name() + ": voxels: level " + std::to_string(level) +
+                                          " holds more than " +
+                                          std::to_string(uint64_t(memory / rowBytes)) +
+                                          " cells there, more rows of 12 bytes than the machine's "
+                                          "memory (" +
+                                          std::to_string(uint64_t(memory)) + ")");
+      xyz->reserve(3 * cells);
+    } else if (level == reader_->depth() && !boxArg) {
+      // Every voxel: their number is known, so the rows are written once, never moved.
+      xyz->reserve(3 * reader_->voxelCount());
+    }
     {
       py::gil_scoped_release release;
       appendCells(levels(), level, box, *xyz);
@@ -182,7 +208,7 @@ class NativeDag {
     // Refused before allocating: a box larger than the machine's memory.
     const long double count =
         (long double)(box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]) * (box.hi[2] - box.lo[2]);
-    const long double memory = (long double)sysconf(_SC_PHYS_PAGES) * sysconf(_SC_PAGESIZE);
+    const long double memory = machineMemory();
     if (count > memory)
       throw Error(ErrorKind::Limit, "dense: the box holds " +
                                         std::to_string(uint64_t(std::min(count, 1e19L))) +

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import svodag
-from conftest import meshes
+from conftest import meshes, run
 
 _xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
 _xxh3.restype, _xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
@@ -156,6 +156,53 @@ def test_a_dense_box_too_large_is_refused_before_allocating(small):
         assert e.value.exit_code == 7
     part = dag.dense(((-5, -5, -5), (3, 3, 3)), 6)
     assert part.shape == (8, 8, 8) and not part[:5].any()
+
+
+def tiny_dag(path, depth, node_words, leaf):
+    """A version-1 file whose every interior level is the one node `node_words`
+    (each child reference 0, to the same node) over the one brick `leaf`."""
+    sections = [(1, l, 1, struct.pack(f"<{len(node_words)}I", *node_words)) for l in range(depth - 2)]
+    sections += [(2, depth - 2, 1, struct.pack("<Q", leaf)), (3, 0, 2, b"{}")]
+    children = bin(node_words[0]).count("1")
+    voxels = bin(leaf).count("1") * children ** (depth - 2)
+    data = bytearray(80 + 40 * len(sections))
+    data[:8] = b"\x89SVD\r\n\x1a\n"
+    struct.pack_into("<IIII4dQ", data, 8, 1, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, voxels)
+    for i, (kind, level, items, body) in enumerate(sections):
+        data += bytes(-len(data) % 8)
+        struct.pack_into("<IIQQQQ", data, 80 + 40 * i, kind, level, len(data), len(body), items, _xxh3(body, len(body)))
+        data += body
+    path.write_bytes(reseal(data))
+    return str(path)
+
+
+def test_voxels_of_more_cells_than_memory_are_refused_before_listing(cli, tmp_path):
+    """A few hundred bytes can hold 2^63 voxels: voxels() counts a level's
+    cells from the DAG's nodes before it lists them, whatever the box."""
+    full = tiny_dag(tmp_path / "full.svdag", 21, [0xFF] + [0] * 8, (1 << 64) - 1)
+    line = tiny_dag(tmp_path / "line.svdag", 21, [0x3, 0, 0], 0x303)  # x = 0 .. 2^21-1 at y = z = 0
+    paths = [full, line]
+    for path in list(paths):  # and each as a compact file, counted in place
+        run(cli, "convert", path, "-o", path + ".compact.svdag", "--encoding", "compact")
+        paths.append(path + ".compact.svdag")
+    big = 1 << 21
+    for path in paths:
+        dag = svodag.open(path)
+        if "full" in path:
+            for level, box in [(None, None), (12, None), (21, ((0, 0, 0), (big, big, 1))),
+                               (21, ((3, 0, 1), (big, big, 3))), (16, ((5, 5, 5), (1 << 16, 9, 1 << 16)))]:
+                started = time.monotonic()
+                with pytest.raises(svodag.Error, match=r"voxels: level \d+ holds more than \d+ cells") as e:
+                    dag.voxels(level, box)
+                assert e.value.exit_code == 7 and time.monotonic() - started < 5, (path, level, box)
+            assert len(dag.voxels(21, ((0, 0, 0), (big, 1, 2)))) == big * 2
+        else:
+            for level in (12, 15, 21):
+                expected = np.zeros((1 << level, 3), dtype=np.int32)
+                expected[:, 0] = np.arange(1 << level)
+                assert np.array_equal(dag.voxels(level), expected), (path, level)
+                box = ((5, 0, 0), (1 << level, 1 << level, 1 << level))
+                assert np.array_equal(dag.voxels(level, box), expected[5:]), (path, level)
 
 
 def test_levels_outside_the_file_are_usage_errors(small):
