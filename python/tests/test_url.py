@@ -58,6 +58,20 @@ def test_a_missing_dag_is_an_error(server):
     assert e.value.exit_code == 5
 
 
+def test_a_file_the_server_refuses_is_an_error_with_its_reason(server):
+    """svodag-serve names the file and the fault in its answer: so does the Error."""
+    base, root = server
+    data = bytearray((root / "avocado.svdag").read_bytes())
+    count = int.from_bytes(data[16:20], "little")
+    kind = 80 + 40 * next(i for i in range(count) if data[80 + 40 * i] == 8)  # a colour level's entry
+    data[kind] = 3
+    (root / "damaged.svdag").write_bytes(bytes(data))
+    with pytest.raises(svodag.Error, match=r"/v1/dags/damaged: HTTP 500 .*: the DAG damaged is not valid: "
+                       r"damaged\.svdag: section table: checksum mismatch") as e:
+        svodag.open(f"{base}/v1/dags/damaged")
+    assert e.value.exit_code == 5
+
+
 def test_a_file_replaced_while_read_is_an_error(server, built):
     base, root = server
     shutil.copy(built(meshes()[0], 9), root / "other.svdag")

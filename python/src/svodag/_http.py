@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import http.client
+import json
 import re
 import socket
 import threading
@@ -74,6 +75,16 @@ class _Deadline:
         return urllib.request.build_opener(Http, Https, _HttpRedirects)
 
 
+def _reason_given(answer) -> str:
+    """The server's own reason for an error answer, as svodag-serve gives it
+    ({"error": "..."}, naming the file and the fault), from its first 4 KiB."""
+    try:
+        why = json.loads(answer.read(4096)).get("error")
+    except Exception:  # no body, not JSON, not an object: HTTP's reason alone
+        return ""
+    return f": {why}" if isinstance(why, str) else ""
+
+
 class _HttpRedirects(urllib.request.HTTPRedirectHandler):
     """Follows redirects to http(s) only: urllib's own also follows ftp://."""
 
@@ -137,7 +148,7 @@ class HttpRanges:
                     size = int(m.group(3))
                     self._identity = e.headers.get("ETag") or e.headers.get("Last-Modified")
                     return (self._get(0, size)[0] if size else b""), size
-            raise error(f"{self.url}: HTTP {e.code} {e.reason}", IO) from None
+            raise error(f"{self.url}: HTTP {e.code} {e.reason}{_reason_given(e)}", IO) from None
         except (ValueError, OverflowError) as e:  # a URL (or a redirect's) urllib cannot parse or reach
             raise error(f"{self.url}: {e}", IO) from None
         except (urllib.error.URLError, OSError, http.client.HTTPException) as e:
