@@ -94,6 +94,13 @@ def test_a_path_with_a_nul_byte_is_refused_not_cut_short(small):
     assert svodag.open(os.fsencode(small)).depth == 6  # a bytes path is a path
 
 
+@pytest.mark.parametrize("timeout", [0, -1, float("nan"), float("inf"), 1e300, "x", None])
+def test_a_timeout_that_is_not_a_number_of_seconds_is_a_usage_error(timeout):
+    with pytest.raises(svodag.Error, match="timeout .*: want a number of seconds") as e:
+        svodag.open("http://127.0.0.1:9/x.svdag", timeout=timeout)  # refused before any request
+    assert e.value.exit_code == 2
+
+
 @pytest.mark.parametrize("url", ["http://[bad/x.svdag", "http://127.0.0.1:99999999999999999999/x.svdag"])
 def test_a_url_that_urllib_cannot_parse_is_an_error_naming_it(url):
     with pytest.raises(svodag.Error) as e:  # not urllib's ValueError or OverflowError

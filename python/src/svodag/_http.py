@@ -12,7 +12,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 
-from ._errors import IO, error
+from ._errors import IO, USAGE, error
 
 # At most 19 digits: every such number fits the reader's u64 (and int() of a
 # longer one is refused by Python itself, past 4300 digits).
@@ -104,7 +104,13 @@ class HttpRanges:
 
     def __init__(self, url: str, timeout: float = 60.0):
         self.url = url
-        self.timeout = timeout
+        try:
+            self.timeout = float(timeout)
+        except (TypeError, ValueError):
+            self.timeout = float("nan")
+        # Up to about 31 years: the timer and socket take no more than 292.
+        if not 0 < self.timeout <= 1e9:
+            raise error(f"{url}: timeout {timeout!r}: want a number of seconds in (0, 1e9]", USAGE)
         self.bytes_fetched = 0
         self.requests = 0
         self._identity = None
