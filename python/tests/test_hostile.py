@@ -271,7 +271,8 @@ class Hostile(http.server.BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
              "silent", "trickle-headers", "redirect-ftp", "total-past-u64", "total-of-5000-digits",
-             "redirect-bad-ipv6", "redirect-long-label", "redirect-huge-port")
+             "redirect-bad-ipv6", "redirect-long-label", "redirect-huge-port",
+             "endless-continue")
 
     def log_message(self, *args):
         pass
@@ -289,6 +290,15 @@ class Hostile(http.server.BaseHTTPRequestHandler):
             return
         if mode == "silent" and not first:
             time.sleep(3)  # nothing at all, not even the status line
+        if mode == "endless-continue" and not first:
+            # Interim answers, each whole and quick: http.client skips them in a loop of its own.
+            with contextlib.suppress(OSError):
+                for _ in range(20000):  # 20 s, then it gives up (the test's bound is 10 s)
+                    self.wfile.write(b"HTTP/1.1 100 Continue\r\n\r\n")
+                    self.wfile.flush()
+                    time.sleep(0.001)
+            self.close_connection = True
+            return
         if mode == "trickle-headers" and not first:
             # The status line, then one header a byte at a time, each quick:
             # http.client reads these itself, under no deadline of its own.
@@ -369,6 +379,7 @@ def hostile(small):
         ("stall", r"asked for bytes 80-\d+: no answer within 1 s"),
         ("silent", r"asked for bytes 80-\d+: no answer within 1 s"),
         ("trickle-headers", r"asked for bytes 80-\d+: no answer within 1 s"),
+        ("endless-continue", r"asked for bytes 80-\d+: no answer within 1 s"),
     ],
     ids=lambda v: v if v in Hostile.modes else "",
 )
@@ -382,7 +393,7 @@ def test_a_lying_or_stalling_server_is_an_error(hostile, small, mode, fault):
         with pytest.raises(svodag.Error, match=fault) as e:
             svodag.open(url, timeout=1).voxels()
         assert e.value.exit_code in (4, 5)
-    assert time.monotonic() - started < (10 if mode == "trickle-headers" else 30)
+    assert time.monotonic() - started < (10 if mode in ("trickle-headers", "endless-continue") else 30)
     hostile.mode = ""
     assert np.array_equal(svodag.open(url).voxels(), svodag.open(small).voxels())
 
