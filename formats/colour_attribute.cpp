@@ -441,9 +441,13 @@ ColourAttribute ColourAttribute::parse(const DagView& dag, std::span<const uint8
       const uint64_t record = uint64_t(width[0] + width[1] + width[2]);
       if (record > 0 && (streamBits - bit) / record < n)
         fail(name, where, blockName + " runs past the end of the section");
-      std::array<uint64_t, 3> lo{UINT64_MAX, UINT64_MAX, UINT64_MAX}, hi{0, 0, 0};
-      for (uint64_t i = 0; i < n; ++i)
+      // A channel of width 0 codes every value as q = 0 and holds no bits to
+      // check: the cost follows the section's bits, not the cells it claims.
+      std::array<uint64_t, 3> lo{}, hi{};
+      for (int c = 0; c < 3; ++c) lo[size_t(c)] = width[size_t(c)] ? UINT64_MAX : 0;
+      for (uint64_t i = 0; record > 0 && i < n; ++i)
         for (int c = 0; c < 3; ++c) {
+          if (width[size_t(c)] == 0) continue;
           const uint64_t q = readBits(stream, bit, width[size_t(c)]);
           bit += uint64_t(width[size_t(c)]);
           lo[size_t(c)] = std::min(lo[size_t(c)], q);

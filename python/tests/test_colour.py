@@ -3,13 +3,14 @@ colour sections between them, the colours of each level in the order of its
 voxels, equal to the C++ decode, and damaged colour sections refused."""
 
 import struct
+import time
 
 import numpy as np
 import pytest
 
 import svodag
 from conftest import run, tool
-from test_hostile import reseal_section
+from test_hostile import _xxh3, reseal, reseal_section
 
 DEPTH = 6
 
@@ -112,3 +113,62 @@ def test_a_damaged_colour_section_is_an_error_naming_the_fault(
     assert str(path) in str(e.value) and e.value.exit_code == 4
     with pytest.raises(svodag.Error, match=fault):  # a full load checks the colour, as svodag verify
         svodag.open(path).load()
+
+
+def one_colour_level(cells, rgb):
+    """Colour data (kind 8) of `cells` values all `rgb`, lossless, as the writer
+    codes them: blocks of widths 0 (36 bits each), of the size with the fewest bytes."""
+    def size(b):
+        blocks = -(-cells // (1 << b))
+        return 8 * -(-blocks // 8) + -(-36 * blocks // 8), blocks
+    b = min(range(4, 8), key=lambda b: (size(b)[0], b))
+    blocks = size(b)[1]
+    offsets = b"".join(struct.pack("<Q", 36 * 8 * g) for g in range(-(-blocks // 8)))
+    pair = (int.from_bytes(bytes(rgb), "little") * (1 + (1 << 36))).to_bytes(9, "little")  # two blocks
+    stream = bytearray((pair * (-(-blocks // 2)))[: -(-36 * blocks // 8)])
+    if blocks % 2:
+        stream[-1] &= 0x0F  # the bits after the last block are zero
+    return bytes([b, 1, 0, 0, 0, 0, 0, 0]) + offsets + bytes(stream)
+
+
+def full_cube_of_one_colour(path, depth, rgb):
+    """Every voxel of a 2^depth grid, each cell of every level `rgb`: a DAG of
+    one node per level, and 8^k values per colour level in a few bytes each."""
+    directory = struct.pack("<II", 1, 0) + b"colour".ljust(32, b"\0") + struct.pack("<III", 1, 1, 0) + bytes(20)
+    sections = [(6, 0, 1, directory)]
+    for l in range(depth - 1):
+        if l < depth - 2:
+            sections.append((1, l, 1, struct.pack("<9I", 0xFF, *[0] * 8)))
+        else:
+            sections.append((2, l, 1, struct.pack("<Q", (1 << 64) - 1)))
+        if 1 <= l <= depth - 3:  # counts of levels l+2 .. depth below the one node: 8^(k-l)
+            counts = [8 ** (k - l) for k in range(l + 2, depth + 1)]
+            widths = [c.bit_length() for c in counts]
+            bits = sum(c << sum(widths[:i]) for i, c in enumerate(counts))
+            header = struct.pack("<II", l + 2, len(counts)) + bytes(widths).ljust(-(-len(counts) // 8) * 8, b"\0")
+            sections.append((7, l, 1, header + bits.to_bytes(-(-sum(widths) // 8), "little")))
+        for k in range(0 if l == 0 else l + 1, (depth if l == depth - 2 else l + 1) + 1):
+            sections.append((8, k, 8**k, one_colour_level(8**k, rgb)))
+    sections.append((3, 0, 2, b"{}"))
+    data = bytearray(80 + 40 * len(sections))
+    data[:8] = b"\x89SVD\r\n\x1a\n"
+    struct.pack_into("<IIII4dQ", data, 8, 2, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, 8**depth)
+    for i, (kind, level, items, body) in enumerate(sections):
+        data += bytes(-len(data) % 8)
+        struct.pack_into("<IIQQQQ", data, 80 + 40 * i, kind, level, len(data), len(body), items, _xxh3(body, len(body)))
+        data += body
+    path.write_bytes(reseal(data))
+    return str(path)
+
+
+def test_a_level_of_one_colour_is_validated_in_the_time_of_its_bytes(cli, tmp_path):
+    """2^27 voxels of one colour take 6.6 MB: validating them costs what
+    those bytes hold (36 bits a block), not a step per cell the file claims."""
+    path = full_cube_of_one_colour(tmp_path / "one-colour.svdag", 9, (200, 100, 50))
+    started = time.monotonic()
+    run(cli, "verify", path)
+    dag = svodag.open(path)
+    dag.load()
+    assert time.monotonic() - started < 3  # a step per cell: 7 s or more, twice
+    assert dag.colour_error == 0 and dag.voxel_count == 1 << 27
+    assert np.array_equal(np.unique(dag.colours(6), axis=0), [[200, 100, 50]])
