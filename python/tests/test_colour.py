@@ -10,7 +10,7 @@ import pytest
 
 import svodag
 from conftest import run, tool
-from test_hostile import _xxh3, reseal, reseal_section
+from test_hostile import reseal_section, write_svdag
 
 DEPTH = 6
 
@@ -150,15 +150,7 @@ def full_cube_of_one_colour(path, depth, rgb):
         for k in range(0 if l == 0 else l + 1, (depth if l == depth - 2 else l + 1) + 1):
             sections.append((8, k, 8**k, one_colour_level(8**k, rgb)))
     sections.append((3, 0, 2, b"{}"))
-    data = bytearray(80 + 40 * len(sections))
-    data[:8] = b"\x89SVD\r\n\x1a\n"
-    struct.pack_into("<IIII4dQ", data, 8, 2, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, 8**depth)
-    for i, (kind, level, items, body) in enumerate(sections):
-        data += bytes(-len(data) % 8)
-        struct.pack_into("<IIQQQQ", data, 80 + 40 * i, kind, level, len(data), len(body), items, _xxh3(body, len(body)))
-        data += body
-    path.write_bytes(reseal(data))
-    return str(path)
+    return write_svdag(path, 2, depth, 8**depth, sections)
 
 
 def test_a_level_of_one_colour_is_validated_in_the_time_of_its_bytes(cli, tmp_path):

@@ -171,10 +171,14 @@ def tiny_dag(path, depth, node_words, leaf):
     sections = [(1, l, 1, struct.pack(f"<{len(node_words)}I", *node_words)) for l in range(depth - 2)]
     sections += [(2, depth - 2, 1, struct.pack("<Q", leaf)), (3, 0, 2, b"{}")]
     children = bin(node_words[0]).count("1")
-    voxels = bin(leaf).count("1") * children ** (depth - 2)
+    return write_svdag(path, 1, depth, bin(leaf).count("1") * children ** (depth - 2), sections)
+
+
+def write_svdag(path, version, depth, voxels, sections):
+    """A file of (kind, level, itemCount, bytes) sections packed in order, every checksum made."""
     data = bytearray(80 + 40 * len(sections))
     data[:8] = b"\x89SVD\r\n\x1a\n"
-    struct.pack_into("<IIII4dQ", data, 8, 1, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, voxels)
+    struct.pack_into("<IIII4dQ", data, 8, version, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, voxels)
     for i, (kind, level, items, body) in enumerate(sections):
         data += bytes(-len(data) % 8)
         struct.pack_into("<IIQQQQ", data, 80 + 40 * i, kind, level, len(data), len(body), items, _xxh3(body, len(body)))
