@@ -2,8 +2,8 @@
 colour sections between them, the colours of each level in the order of its
 voxels, equal to the C++ decode, and damaged colour sections refused."""
 
+import resource
 import struct
-import time
 
 import numpy as np
 import pytest
@@ -157,10 +157,11 @@ def test_a_level_of_one_colour_is_validated_in_the_time_of_its_bytes(cli, tmp_pa
     """2^27 voxels of one colour take 6.6 MB: validating them costs what
     those bytes hold (36 bits a block), not a step per cell the file claims."""
     path = full_cube_of_one_colour(tmp_path / "one-colour.svdag", 9, (200, 100, 50))
-    started = time.monotonic()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
     run(cli, "verify", path)
+    # CPU time, which a loaded machine does not stretch: 0.1 s, and 2.5 s with a step per cell.
+    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - before < 1
     dag = svodag.open(path)
-    dag.load()
-    assert time.monotonic() - started < 3  # a step per cell: 7 s or more, twice
+    dag.load()  # the same checks
     assert dag.colour_error == 0 and dag.voxel_count == 1 << 27
     assert np.array_equal(np.unique(dag.colours(6), axis=0), [[200, 100, 50]])
