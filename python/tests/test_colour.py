@@ -2,6 +2,7 @@
 colour sections between them, the colours of each level in the order of its
 voxels, equal to the C++ decode, and damaged colour sections refused."""
 
+import resource
 import struct
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 import svodag
 from conftest import run, tool
-from test_hostile import reseal_section
+from test_hostile import reseal_section, write_svdag
 
 DEPTH = 6
 
@@ -128,3 +129,55 @@ def test_a_compact_colour_file_has_the_colours_of_the_plain_file(files, cli, tmp
             for level in range(1, DEPTH + 1):
                 assert np.array_equal(dag.voxels(level), plain.voxels(level)), (name, group, level)
                 assert np.array_equal(dag.colours(level), plain.colours(level)), (name, group, level)
+
+
+def one_colour_level(cells, rgb):
+    """Colour data (kind 8) of `cells` values all `rgb`, lossless, as the writer
+    codes them: blocks of widths 0 (36 bits each), of the size with the fewest bytes."""
+    def size(b):
+        blocks = -(-cells // (1 << b))
+        return 8 * -(-blocks // 8) + -(-36 * blocks // 8), blocks
+    b = min(range(4, 8), key=lambda b: (size(b)[0], b))
+    blocks = size(b)[1]
+    offsets = b"".join(struct.pack("<Q", 36 * 8 * g) for g in range(-(-blocks // 8)))
+    pair = (int.from_bytes(bytes(rgb), "little") * (1 + (1 << 36))).to_bytes(9, "little")  # two blocks
+    stream = bytearray((pair * (-(-blocks // 2)))[: -(-36 * blocks // 8)])
+    if blocks % 2:
+        stream[-1] &= 0x0F  # the bits after the last block are zero
+    return bytes([b, 1, 0, 0, 0, 0, 0, 0]) + offsets + bytes(stream)
+
+
+def full_cube_of_one_colour(path, depth, rgb):
+    """Every voxel of a 2^depth grid, each cell of every level `rgb`: a DAG of
+    one node per level, and 8^k values per colour level in a few bytes each."""
+    directory = struct.pack("<II", 1, 0) + b"colour".ljust(32, b"\0") + struct.pack("<III", 1, 1, 0) + bytes(20)
+    sections = [(6, 0, 1, directory)]
+    for l in range(depth - 1):
+        if l < depth - 2:
+            sections.append((1, l, 1, struct.pack("<9I", 0xFF, *[0] * 8)))
+        else:
+            sections.append((2, l, 1, struct.pack("<Q", (1 << 64) - 1)))
+        if 1 <= l <= depth - 3:  # counts of levels l+2 .. depth below the one node: 8^(k-l)
+            counts = [8 ** (k - l) for k in range(l + 2, depth + 1)]
+            widths = [c.bit_length() for c in counts]
+            bits = sum(c << sum(widths[:i]) for i, c in enumerate(counts))
+            header = struct.pack("<II", l + 2, len(counts)) + bytes(widths).ljust(-(-len(counts) // 8) * 8, b"\0")
+            sections.append((7, l, 1, header + bits.to_bytes(-(-sum(widths) // 8), "little")))
+        for k in range(0 if l == 0 else l + 1, (depth if l == depth - 2 else l + 1) + 1):
+            sections.append((8, k, 8**k, one_colour_level(8**k, rgb)))
+    sections.append((3, 0, 2, b"{}"))
+    return write_svdag(path, 2, depth, 8**depth, sections)
+
+
+def test_a_level_of_one_colour_is_validated_in_the_time_of_its_bytes(cli, tmp_path):
+    """2^27 voxels of one colour take 6.6 MB: validating them costs what
+    those bytes hold (36 bits a block), not a step per cell the file claims."""
+    path = full_cube_of_one_colour(tmp_path / "one-colour.svdag", 9, (200, 100, 50))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
+    run(cli, "verify", path)
+    # CPU time, which a loaded machine does not stretch: 0.1 s, and 2.5 s with a step per cell.
+    assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - before < 1
+    dag = svodag.open(path)
+    dag.load()  # the same checks
+    assert dag.colour_error == 0 and dag.voxel_count == 1 << 27
+    assert np.array_equal(np.unique(dag.colours(6), axis=0), [[200, 100, 50]])

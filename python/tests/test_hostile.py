@@ -2,12 +2,14 @@
 arrays, and lying or stalling HTTP servers. Each is a clear svodag.Error,
 never a crash, a hang or a silently wrong array."""
 
+import contextlib
 import ctypes
 import ctypes.util
 import http.server
 import os
 import shutil
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -18,7 +20,7 @@ import numpy as np
 import pytest
 
 import svodag
-from conftest import meshes
+from conftest import meshes, run
 
 _xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
 _xxh3.restype, _xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
@@ -92,6 +94,20 @@ def test_a_path_with_a_nul_byte_is_refused_not_cut_short(small):
     assert svodag.open(os.fsencode(small)).depth == 6  # a bytes path is a path
 
 
+@pytest.mark.parametrize("timeout", [0, -1, float("nan"), float("inf"), 1e300, "x", None])
+def test_a_timeout_that_is_not_a_number_of_seconds_is_a_usage_error(timeout):
+    with pytest.raises(svodag.Error, match="timeout .*: want a number of seconds") as e:
+        svodag.open("http://127.0.0.1:9/x.svdag", timeout=timeout)  # refused before any request
+    assert e.value.exit_code == 2
+
+
+@pytest.mark.parametrize("url", ["http://[bad/x.svdag", "http://127.0.0.1:99999999999999999999/x.svdag"])
+def test_a_url_that_urllib_cannot_parse_is_an_error_naming_it(url):
+    with pytest.raises(svodag.Error) as e:  # not urllib's ValueError or OverflowError
+        svodag.open(url, timeout=1)
+    assert str(e.value).startswith(url) and e.value.exit_code == 5
+
+
 def test_a_file_truncated_before_a_level_is_read_is_a_change_not_corruption(small, tmp_path):
     path = tmp_path / "t.svdag"
     shutil.copy(small, path)
@@ -147,6 +163,57 @@ def test_a_dense_box_too_large_is_refused_before_allocating(small):
         assert e.value.exit_code == 7
     part = dag.dense(((-5, -5, -5), (3, 3, 3)), 6)
     assert part.shape == (8, 8, 8) and not part[:5].any()
+
+
+def tiny_dag(path, depth, node_words, leaf):
+    """A version-1 file whose every interior level is the one node `node_words`
+    (each child reference 0, to the same node) over the one brick `leaf`."""
+    sections = [(1, l, 1, struct.pack(f"<{len(node_words)}I", *node_words)) for l in range(depth - 2)]
+    sections += [(2, depth - 2, 1, struct.pack("<Q", leaf)), (3, 0, 2, b"{}")]
+    children = bin(node_words[0]).count("1")
+    return write_svdag(path, 1, depth, bin(leaf).count("1") * children ** (depth - 2), sections)
+
+
+def write_svdag(path, version, depth, voxels, sections):
+    """A file of (kind, level, itemCount, bytes) sections packed in order, every checksum made."""
+    data = bytearray(80 + 40 * len(sections))
+    data[:8] = b"\x89SVD\r\n\x1a\n"
+    struct.pack_into("<IIII4dQ", data, 8, version, depth, len(sections), 0, 0.0, 0.0, 0.0, 1.0, voxels)
+    for i, (kind, level, items, body) in enumerate(sections):
+        data += bytes(-len(data) % 8)
+        struct.pack_into("<IIQQQQ", data, 80 + 40 * i, kind, level, len(data), len(body), items, _xxh3(body, len(body)))
+        data += body
+    path.write_bytes(reseal(data))
+    return str(path)
+
+
+def test_voxels_of_more_cells_than_memory_are_refused_before_listing(cli, tmp_path):
+    """A few hundred bytes can hold 2^63 voxels: voxels() counts a level's
+    cells from the DAG's nodes before it lists them, whatever the box."""
+    full = tiny_dag(tmp_path / "full.svdag", 21, [0xFF] + [0] * 8, (1 << 64) - 1)
+    line = tiny_dag(tmp_path / "line.svdag", 21, [0x3, 0, 0], 0x303)  # x = 0 .. 2^21-1 at y = z = 0
+    paths = [full, line]
+    for path in list(paths):  # and each as a compact file, counted in place
+        run(cli, "convert", path, "-o", path + ".compact.svdag", "--encoding", "compact")
+        paths.append(path + ".compact.svdag")
+    big = 1 << 21
+    for path in paths:
+        dag = svodag.open(path)
+        if "full" in path:
+            for level, box in [(None, None), (12, None), (21, ((0, 0, 0), (big, big, 1))),
+                               (21, ((3, 0, 1), (big, big, 3))), (16, ((5, 5, 5), (1 << 16, 9, 1 << 16)))]:
+                started = time.monotonic()
+                with pytest.raises(svodag.Error, match=r"voxels: level \d+ holds more than \d+ cells") as e:
+                    dag.voxels(level, box)
+                assert e.value.exit_code == 7 and time.monotonic() - started < 5, (path, level, box)
+            assert len(dag.voxels(21, ((0, 0, 0), (big, 1, 2)))) == big * 2
+        else:
+            for level in (12, 15, 21):
+                expected = np.zeros((1 << level, 3), dtype=np.int32)
+                expected[:, 0] = np.arange(1 << level)
+                assert np.array_equal(dag.voxels(level), expected), (path, level)
+                box = ((5, 0, 0), (1 << level, 1 << level, 1 << level))
+                assert np.array_equal(dag.voxels(level, box), expected[5:]), (path, level)
 
 
 def test_levels_outside_the_file_are_usage_errors(small):
@@ -207,7 +274,9 @@ class Hostile(http.server.BaseHTTPRequestHandler):
 
     protocol_version = "HTTP/1.1"
     modes = ("whole", "redirect-file", "etag", "lying-total", "other-range", "short", "longer", "gigantic", "stall",
-             "silent")
+             "silent", "trickle-headers", "redirect-ftp", "total-past-u64", "total-of-5000-digits",
+             "redirect-bad-ipv6", "redirect-long-label", "redirect-huge-port",
+             "endless-continue")
 
     def log_message(self, *args):
         pass
@@ -225,15 +294,39 @@ class Hostile(http.server.BaseHTTPRequestHandler):
             return
         if mode == "silent" and not first:
             time.sleep(3)  # nothing at all, not even the status line
-        if mode == "redirect-file":
+        if mode == "endless-continue" and not first:
+            # Interim answers, each whole and quick: http.client skips them in a loop of its own.
+            with contextlib.suppress(OSError):
+                for _ in range(20000):  # 20 s, then it gives up (the test's bound is 10 s)
+                    self.wfile.write(b"HTTP/1.1 100 Continue\r\n\r\n")
+                    self.wfile.flush()
+                    time.sleep(0.001)
+            self.close_connection = True
+            return
+        if mode == "trickle-headers" and not first:
+            # The status line, then one header a byte at a time, each quick:
+            # http.client reads these itself, under no deadline of its own.
+            self.wfile.write(b"HTTP/1.1 206 Partial Content\r\nX-Slow: ")
+            with contextlib.suppress(OSError):  # the reader gave up and shut its socket
+                for _ in range(400):  # 20 s, then it gives up (the test's bound is 10 s)
+                    self.wfile.write(b"x")
+                    self.wfile.flush()
+                    time.sleep(0.05)
+            self.close_connection = True
+            return
+        locations = {"redirect-file": "file:///etc/passwd", "redirect-ftp": self.server.ftp,
+                     "redirect-bad-ipv6": "http://[bad/x.svdag", "redirect-long-label": f"http://{'a' * 300}.com/",
+                     "redirect-huge-port": "http://127.0.0.1:99999999999999999999/x.svdag"}
+        if mode in locations:
             self.send_response(302)
-            self.send_header("Location", "file:///etc/passwd")
+            self.send_header("Location", locations[mode])
             self.send_header("Content-Length", "0")
             self.end_headers()
             return
         self.send_response(206)
         self.send_header("ETag", '"2"' if mode == "etag" and not first else '"1"')
         total = len(data) + (8 if mode == "lying-total" else 0)
+        total = {"total-past-u64": str(2**64 + 5), "total-of-5000-digits": "1" + "0" * 5000}.get(mode, total)
         start = lo + (8 if mode == "other-range" and not first else 0)
         self.send_header("Content-Range", f"bytes {start}-{hi}/{total}")
         if mode == "longer" and not first:  # no length: the body ends when the connection closes
@@ -262,9 +355,12 @@ def hostile(small):
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Hostile)
     server.daemon_threads = True
     server.data = open(small, "rb").read()
+    ftp = socket.create_server(("127.0.0.1", 0))  # connects, never speaks
+    server.ftp = f"ftp://127.0.0.1:{ftp.getsockname()[1]}/x.svdag"
     threading.Thread(target=server.serve_forever, daemon=True).start()
     yield server
     server.shutdown()
+    ftp.close()
 
 
 @pytest.mark.parametrize(
@@ -272,6 +368,12 @@ def hostile(small):
     [
         ("whole", "answered 200 to a range request"),
         ("redirect-file", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("redirect-bad-ipv6", "x.svdag: Invalid IPv6 URL"),
+        ("redirect-long-label", "x.svdag: encoding with 'idna' codec failed"),
+        ("redirect-huge-port", "x.svdag: .*too large"),
+        ("total-past-u64", "a range answer without a valid Content-Range"),
+        ("total-of-5000-digits", "a range answer without a valid Content-Range"),
+        ("redirect-ftp", "Redirection to url 'ftp://127.0.0.1:.*' is not allowed"),
         ("etag", "the file changed on the server while being read"),
         ("lying-total", "8 bytes follow the last section"),
         ("other-range", r"asked for bytes 80-\d+, got 88-\d+"),
@@ -280,6 +382,8 @@ def hostile(small):
         ("gigantic", None),  # only the bytes asked for are read
         ("stall", r"asked for bytes 80-\d+: no answer within 1 s"),
         ("silent", r"asked for bytes 80-\d+: no answer within 1 s"),
+        ("trickle-headers", r"asked for bytes 80-\d+: no answer within 1 s"),
+        ("endless-continue", r"asked for bytes 80-\d+: no answer within 1 s"),
     ],
     ids=lambda v: v if v in Hostile.modes else "",
 )
@@ -293,7 +397,7 @@ def test_a_lying_or_stalling_server_is_an_error(hostile, small, mode, fault):
         with pytest.raises(svodag.Error, match=fault) as e:
             svodag.open(url, timeout=1).voxels()
         assert e.value.exit_code in (4, 5)
-    assert time.monotonic() - started < 30
+    assert time.monotonic() - started < (10 if mode in ("trickle-headers", "endless-continue") else 30)
     hostile.mode = ""
     assert np.array_equal(svodag.open(url).voxels(), svodag.open(small).voxels())
 

@@ -3,15 +3,95 @@
 from __future__ import annotations
 
 import http.client
+import json
 import re
 import socket
+import threading
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 
-from ._errors import IO, error
+from ._errors import IO, USAGE, error
 
-_CONTENT_RANGE = re.compile(r"bytes (?:(\d+)-(\d+)|\*)/(\d+)")
+# At most 19 digits: every such number fits the reader's u64 (and int() of a
+# longer one is refused by Python itself, past 4300 digits).
+_CONTENT_RANGE = re.compile(r"bytes (?:(\d{1,19})-(\d{1,19})|\*)/(\d{1,19})")
+
+
+class _Deadline:
+    """Shuts down every socket of one request when its time is up.
+
+    urllib's timeout bounds each socket read alone, and http.client reads the
+    status line and headers itself: a server that sends them a byte at a
+    time would hold the request for hours. Shut down, the read ends at once.
+    """
+
+    def __init__(self, seconds: float):
+        self.expired = False
+        self._sockets = []
+        self._lock = threading.Lock()
+        self._timer = threading.Timer(seconds, self._expire)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _expire(self):
+        with self._lock:
+            self.expired = True
+            for sock in self._sockets:
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+
+    def cancel(self):
+        self._timer.cancel()
+
+    def connection(self, base):
+        """An http.client connection class whose sockets this deadline shuts down."""
+        deadline = self
+
+        class Connection(base):
+            def connect(self):
+                super().connect()
+                with deadline._lock:
+                    deadline._sockets.append(self.sock)
+                    if deadline.expired:
+                        self.sock.shutdown(socket.SHUT_RDWR)
+
+        return Connection
+
+    def opener(self):
+        deadline = self
+
+        class Http(urllib.request.HTTPHandler):
+            def http_open(self, req):
+                return self.do_open(deadline.connection(http.client.HTTPConnection), req)
+
+        class Https(urllib.request.HTTPSHandler):
+            def https_open(self, req):
+                return self.do_open(deadline.connection(http.client.HTTPSConnection), req, context=self._context)
+
+        return urllib.request.build_opener(Http, Https, _HttpRedirects)
+
+
+def _reason_given(answer) -> str:
+    """The server's own reason for an error answer, as svodag-serve gives it
+    ({"error": "..."}, naming the file and the fault), from its first 4 KiB."""
+    try:
+        why = json.loads(answer.read(4096)).get("error")
+    except Exception:  # no body, not JSON, not an object: HTTP's reason alone
+        return ""
+    return f": {why}" if isinstance(why, str) else ""
+
+
+class _HttpRedirects(urllib.request.HTTPRedirectHandler):
+    """Follows redirects to http(s) only: urllib's own also follows ftp://."""
+
+    def redirect_request(self, req, fp, code, msg, headers, newurl):
+        if urllib.parse.urlsplit(newurl).scheme not in ("http", "https"):
+            raise urllib.error.HTTPError(newurl, code, f"Redirection to url '{newurl}' is not allowed", headers, fp)
+        return super().redirect_request(req, fp, code, msg, headers, newurl)
 
 
 class HttpRanges:
@@ -24,7 +104,13 @@ class HttpRanges:
 
     def __init__(self, url: str, timeout: float = 60.0):
         self.url = url
-        self.timeout = timeout
+        try:
+            self.timeout = float(timeout)
+        except (TypeError, ValueError):
+            self.timeout = float("nan")
+        # Up to about 31 years: the timer and socket take no more than 292.
+        if not 0 < self.timeout <= 1e9:
+            raise error(f"{url}: timeout {timeout!r}: want a number of seconds in (0, 1e9]", USAGE)
         self.bytes_fetched = 0
         self.requests = 0
         self._identity = None
@@ -43,9 +129,20 @@ class HttpRanges:
     def _get(self, offset: int, length: int, first: bool = False):
         asked = f"{offset}-{offset + length - 1}"
         deadline = time.monotonic() + self.timeout
-        request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
+        watch = _Deadline(self.timeout)
         try:
-            with urllib.request.urlopen(request, timeout=self.timeout) as answer:
+            return self._answer(offset, length, first, asked, deadline, watch)
+        except Exception:
+            if watch.expired:  # whatever the shut-down socket made of it: the time ran out
+                raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO) from None
+            raise
+        finally:
+            watch.cancel()
+
+    def _answer(self, offset: int, length: int, first: bool, asked: str, deadline: float, watch: _Deadline):
+        try:
+            request = urllib.request.Request(self.url, headers={"Range": f"bytes={offset}-{offset + length - 1}"})
+            with watch.opener().open(request, timeout=self.timeout) as answer:
                 status, headers = answer.status, answer.headers
                 if status != 206:  # refused before its body (the whole file, for a 200) is read
                     raise error(f"{self.url}: the server answered {status} to a range request (it must support ranges)", IO)
@@ -57,7 +154,9 @@ class HttpRanges:
                     size = int(m.group(3))
                     self._identity = e.headers.get("ETag") or e.headers.get("Last-Modified")
                     return (self._get(0, size)[0] if size else b""), size
-            raise error(f"{self.url}: HTTP {e.code} {e.reason}", IO) from None
+            raise error(f"{self.url}: HTTP {e.code} {e.reason}{_reason_given(e)}", IO) from None
+        except (ValueError, OverflowError) as e:  # a URL (or a redirect's) urllib cannot parse or reach
+            raise error(f"{self.url}: {e}", IO) from None
         except (urllib.error.URLError, OSError, http.client.HTTPException) as e:
             if isinstance(getattr(e, "reason", e), (socket.timeout, TimeoutError)):
                 raise error(f"{self.url}: asked for bytes {asked}: no answer within {self.timeout:g} s", IO) from None
