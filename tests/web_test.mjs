@@ -8,10 +8,16 @@
 //   - hostile bytes (a count, a block header, a block's residual width, a
 //     group offset, compact references past their level or into a node,
 //     a transform outside the group) each stop the decoding with the
-//     fault named, as the page shows it.
+//     fault named, as the page shows it;
+//   - hostile /meta objects (a checksum that is no ETag, a section in the
+//     header, levels not root first) and hostile answers to the page's
+//     requests (no body, another file's ETag or size, an error, a /meta
+//     without end), from a server of its own, each stop with our message.
 //   node tests/web_test.mjs BASE_URL PLAIN_ID COLOUR_ID COMPACT_ID...
 import { planOf } from '../service/web/svdag.js';
 import { LevelDecoder } from '../service/web/decode.js';
+import { fetchRange, fetchText } from '../service/web/stream.js';
+import http from 'node:http';
 
 const [base, plainId, colourId, ...compactIds] = process.argv.slice(2);
 
@@ -155,4 +161,63 @@ for (const id of compactIds) {
     if (l === 1) range[at(g, level1) + 8] = range[at(g, level1) + 9] = 0;
   }, 'level 1 of the DAG: node at byte 0 is empty');
 }
+// Hostile /meta objects: what planOf refuses, with its message.
+function expectPlanFault(what, change, expected) {
+  const meta = JSON.parse(JSON.stringify(coloured.meta));
+  change(meta);
+  try {
+    planOf(meta);
+  } catch (e) {
+    if (e.constructor !== Error || !e.message.includes(expected)) fail(`${what}: ${e.constructor.name} "${e.message}", expected "${expected}"`);
+    console.log(`web_test: ${what}: "${e.message}"`);
+    return;
+  }
+  fail(`${what}: planned without a fault`);
+}
+expectPlanFault('a checksum with a line break', (m) => (m.checksum = '0123\n4567'), 'checksum "0123\\n4567" is not 16 hex digits');
+expectPlanFault('no checksum', (m) => delete m.checksum, 'checksum undefined is not 16 hex digits');
+expectPlanFault('a level in the section table', (m) => (m.levels[1].offset = 80), "overlaps the section before it or the file's header and section table");
+// Level 0 moved past the file's end (the file made longer to hold it): its range after level 1's.
+expectPlanFault('level 0 after level 1', (m) => {
+  const end = 8 * Math.ceil(m.bytes / 8);
+  m.levels[0].offset = end;
+  m.bytes = end + m.levels[0].bytes;
+}, "before the end of level 0's");
+
+// Hostile answers, from a server of our own: each ends with our message, not a TypeError.
+const answers = {
+  '/empty': (res) => res.writeHead(204).end(),
+  '/other-etag': (res) => res.writeHead(206, { 'Content-Range': 'bytes 0-3/100', ETag: '"0000000000000002"' }).end(Buffer.alloc(4)),
+  '/other-size': (res) => res.writeHead(206, { 'Content-Range': 'bytes 0-3/99', ETag: '"0000000000000001"' }).end(Buffer.alloc(4)),
+  '/error': (res) => res.writeHead(500, { 'Content-Type': 'application/json' }).end('{"error": "the DAG x is not valid: x.svdag: file is truncated"}'),
+  '/endless': (res) => {
+    res.writeHead(200, { 'Content-Type': 'application/json' });
+    const more = () => res.write(Buffer.alloc(64 * 1024, 32), () => !res.destroyed && setImmediate(more));
+    res.on('close', () => res.destroy());
+    more();
+  },
+};
+const server = http.createServer((req, res) => answers[req.url](res));
+await new Promise((resolve) => server.listen(0, '127.0.0.1', resolve));
+const own = `http://127.0.0.1:${server.address().port}`;
+async function expectRefused(what, request, expected) {
+  try {
+    await request();
+  } catch (e) {
+    if (e.constructor.name !== 'StreamError' || !e.message.includes(expected)) fail(`${what}: ${e.constructor.name} "${e.message}", expected "${expected}"`);
+    console.log(`web_test: ${what}: "${e.message}"`);
+    return;
+  }
+  fail(`${what}: accepted`);
+}
+const file = { checksum: '0000000000000001', bytes: 100 };
+const range = (path) => () => fetchRange(own + path, file, 0, 4, () => {});
+await expectRefused('a range answered with no body', range('/empty'), 'the server answered 204 to a range of the DAG');
+await expectRefused("a range of another file's ETag", range('/other-etag'), 'the DAG changed on the server while it streamed');
+await expectRefused("a range of another file's size", range('/other-size'), 'the DAG changed on the server while it streamed');
+await expectRefused('a range answered with an error', range('/error'), 'answered 500 to a range of the DAG: the DAG x is not valid: x.svdag: file is truncated');
+// No body reads as an empty text (which the page then calls no JSON), not a TypeError.
+if ((await fetchText(`${own}/empty`, 1000).catch((e) => `${e.constructor.name} ${e.message}`)) !== '') fail('a /meta with no body: not read as empty');
+await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 ** 20), 'the answer passes 1048576 bytes');
+server.close();
 console.log('web_test: ok');

@@ -7,6 +7,7 @@
 // (section 13: a prefix that ends with them is a coloured level of detail).
 
 export const kMaxDepth = 21;
+const kHeaderBytes = 80, kTableEntryBytes = 40;  // docs/format.md, sections 3 and 4
 
 // The plan of a DAG from its /meta: the levels root first, as the file
 // holds them.
@@ -43,16 +44,28 @@ export function planOf(meta) {
   // Every section where the file has room for it, in order, none overlapping:
   // a /meta that says otherwise would have the page read other bytes as a level.
   if (!Number.isSafeInteger(meta.bytes) || meta.bytes <= 0) throw new Error(`the /meta gives the file ${meta.bytes} bytes`);
+  // The ETag the ranges are asked with (If-Range): a header checksum's 16 hex
+  // digits, so no /meta can put a quote or a line break into a request.
+  if (typeof meta.checksum !== 'string' || !/^[0-9a-f]{16}$/.test(meta.checksum))
+    throw new Error(`the /meta's checksum ${JSON.stringify(meta.checksum)} is not 16 hex digits`);
   const all = [...meta.levels, ...(colour ? colour.sections : [])];
-  let end = 0;
+  // No section inside the 80-byte header or the table of (at least) the sections listed.
+  let end = kHeaderBytes + kTableEntryBytes * all.length;
   for (const s of all.sort((a, b) => a.offset - b.offset)) {
     const what = `the /meta's ${s.kind} section at ${s.offset} (${s.bytes} bytes)`;
     if (!Number.isSafeInteger(s.offset) || !Number.isSafeInteger(s.bytes) || s.offset % 4 !== 0 || s.bytes < 0)
       throw new Error(`${what} is not a 4-aligned byte range`);
-    if (s.offset < end) throw new Error(`${what} overlaps the section before it`);
+    if (s.offset < end) throw new Error(`${what} overlaps the section before it or the file's header and section table`);
     if (s.offset + s.bytes > meta.bytes) throw new Error(`${what} runs past the file's ${meta.bytes} bytes`);
     end = s.offset + s.bytes;
   }
+  const groups = groupsOf(levels, colour, depth);
+  // Root first, each range after the one before: the page reads the first
+  // ones as one prefix, and a range's bytes are its sections' alone.
+  groups.forEach((g, l) => {
+    if (l > 0 && g.offset < groups[l - 1].end)
+      throw new Error(`the /meta puts level ${l}'s sections (bytes ${g.offset} .. ${g.end}) before the end of level ${l - 1}'s (${groups[l - 1].end}): not root first`);
+  });
   return {
     id: meta.id,
     bytes: meta.bytes,
@@ -63,7 +76,7 @@ export function planOf(meta) {
     compact,
     levels,
     colour,
-    groups: groupsOf(levels, colour, depth),
+    groups,
     sections,
   };
 }

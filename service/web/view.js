@@ -13,7 +13,7 @@
 
 import { planOf, coarseBox } from './svdag.js';
 import { LevelDecoder } from './decode.js';
-import { fetchRange, fetchWatched, setStallSeconds } from './stream.js';
+import { fetchRange, fetchText, setStallSeconds } from './stream.js';
 import { OrbitCamera } from './camera.js';
 import { Tracer } from './tracer.js';
 
@@ -21,6 +21,8 @@ import { Tracer } from './tracer.js';
 // pixels (a hostile or mistyped address) would hang the browser's renderer.
 const kMaxSide = 4096;
 const side = (x) => Math.min(kMaxSide, Math.floor(x));
+// The most a /meta or a shader may be (a /meta at depth 21 with colour is some 20 KB).
+const kMaxTextBytes = 4 * 2 ** 20;
 
 const query = new URLSearchParams(location.search);
 const number = (key, fallback) => {
@@ -240,24 +242,6 @@ function fitCamera() {
   cameraSet = true;
 }
 
-async function text(url) {
-  const { response, read } = await fetchWatched(url, { credentials: 'omit', referrerPolicy: 'no-referrer' });
-  const decoder = new TextDecoder();
-  let body = '';
-  for (let chunk = await read(); !chunk.done; chunk = await read()) body += decoder.decode(chunk.value, { stream: true });
-  body += decoder.decode();
-  if (!response.ok) {
-    let message = `${url}: ${response.status}`;
-    try {
-      message = JSON.parse(body).error || message;
-    } catch (ignored) {
-      // not JSON: the status says it
-    }
-    throw new Error(message);
-  }
-  return body;
-}
-
 // The first DAG levels (each with its colour sections, svdag.js groupsOf)
 // that lie within 64 KB of the first one's start and a 20th of the file
 // (the file packs them in order, with at most 7 bytes of padding between),
@@ -287,9 +271,9 @@ async function start() {
   title.textContent = id;
   document.title = `${id} · svodag`;
   const [vertex, fragment, metaText] = await Promise.all([
-    text('/web/fullscreen.vert.glsl'),
-    text('/web/trace.frag.glsl'),
-    text(`${dagUrl}/meta`),
+    fetchText('/web/fullscreen.vert.glsl', kMaxTextBytes),
+    fetchText('/web/trace.frag.glsl', kMaxTextBytes),
+    fetchText(`${dagUrl}/meta`, kMaxTextBytes),
   ]);
   let meta;
   try {
@@ -308,7 +292,7 @@ async function start() {
     showProgress();
   };
   const prefix = coarsePrefix(plan.groups, plan.bytes);
-  const prefixBytes = fetchRange(dagUrl, plan.checksum, prefix.offset, prefix.length, received);
+  const prefixBytes = fetchRange(dagUrl, plan, prefix.offset, prefix.length, received);
   prefixBytes.catch(() => {});  // awaited in the stream below, or the stream failed first
   tracer = new Tracer(canvas, { vertex, fragment });
   tracer.maxError = plan.colour ? plan.colour.maxError : 0;
@@ -340,7 +324,7 @@ async function start() {
   const decoder = new LevelDecoder(plan, maxRows * 2 ** tracer.rowShift);
   for (let l = 0; l < n && !state.error; ++l) {
     const g = plan.groups[l];
-    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan.checksum, g.offset, g.bytes, received);
+    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, received);
     const { parts, words, above } = decoder.add(l, bytes);
     if (!parts) {
       // A compact level whose expansion alone passes the budget.
