@@ -453,6 +453,17 @@ try:
                 fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
             print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
     hostile(cases, dag_id, 0)
+    # A server that holds the DAG's bytes (and its 30 s stall far off): the
+    # page says what it waits for.
+    Hostile.alter, Hostile.stall = None, True
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&case=held{fragment}")
+    deadline, shown = time.time() + 120, ""
+    while time.time() < deadline and "waiting" not in shown:
+        time.sleep(0.05)
+        shown = driver.find_element("id", "status").text
+    if not re.search(r"· waiting for the server: 0\.00 MB of [0-9.]+ MB of DAG levels? 0( \.\. [0-9]+)?$", shown):
+        fail(f"a server that holds the ranges: the page says \"{shown}\", not what it waits for")
+    print(f"view_test: a server that holds the ranges: \"{shown}\"")
     Hostile.alter, Hostile.stall = None, False
     Hostile.unstall.set()
 

@@ -97,7 +97,7 @@ for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.t
 done
 expect 200 GET /web/view.js
 
-/usr/bin/node "$here/web_test.mjs" "$base" bunny head bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
+/usr/bin/node "$here/web_test.mjs" "$base" "$work/root" bunny head bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
 /usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
   "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 "$work/root/head-bounded.svdag" head-bounded ||
   fail "the page (above)"

@@ -12,14 +12,17 @@
 //   - hostile /meta objects (a checksum that is no ETag, a section in the
 //     header, levels not root first) and hostile answers to the page's
 //     requests (no body, another file's ETag or size, an error, a /meta
-//     without end), from a server of its own, each stop with our message.
-//   node tests/web_test.mjs BASE_URL PLAIN_ID COLOUR_ID COMPACT_ID...
+//     without end), from a server of its own, each stop with our message;
+//   - a DAG rewritten in place between its /meta and a range, in ROOT;
+//   - a compact DAG of exponentially many paths expands to few words.
+//   node tests/web_test.mjs BASE_URL ROOT PLAIN_ID COLOUR_ID COMPACT_ID...  (ROOT: the server's --root)
 import { planOf } from '../service/web/svdag.js';
 import { LevelDecoder } from '../service/web/decode.js';
 import { fetchRange, fetchText } from '../service/web/stream.js';
+import fs from 'node:fs';
 import http from 'node:http';
 
-const [base, plainId, colourId, ...compactIds] = process.argv.slice(2);
+const [base, root, plainId, colourId, ...compactIds] = process.argv.slice(2);
 
 function fail(message) {
   console.error(`web_test: FAIL: ${message}`);
@@ -219,5 +222,53 @@ await expectRefused('a range answered with an error', range('/error'), 'answered
 // No body reads as an empty text (which the page then calls no JSON), not a TypeError.
 if ((await fetchText(`${own}/empty`, 1000).catch((e) => `${e.constructor.name} ${e.message}`)) !== '') fail('a /meta with no body: not read as empty');
 await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 ** 20), 'the answer passes 1048576 bytes');
+// A compact DAG of 21 levels whose one node per level refers to the one
+// node below it in all 8 octants, under 8 transforms: 8^19 paths, but
+// at most 48 (node, transform) instances a level, so the expansion is
+// small and quick (it keeps each instance once, never each path).
+{
+  const fanDepth = 21, transforms = [0, 9, 18, 27, 36, 45, 5, 14];
+  const fan = { depth: fanDepth, compact: true, colour: null, levels: [], groups: [] };
+  const parts = [];
+  for (let l = 0; l < fanDepth - 2; ++l) {
+    const b = new Uint8Array(16);
+    b.set([6, 7, 8, 48, l === 0 ? 3 : 0]);  // widths 6, 7, 8; the full group; root transform 3
+    b[8] = b[9] = 0x55;  // every octant a 6-bit reference: position 0, a transform
+    transforms.forEach((t, k) => {
+      for (let i = 0; i < 6; ++i) if ((t >> i) & 1) b[(80 + 6 * k + i) >> 3] |= 1 << ((80 + 6 * k + i) & 7);
+    });
+    parts.push(b);
+  }
+  parts.push(new Uint8Array(new Uint32Array([1, 0x8000]).buffer));  // one leaf of no symmetry
+  let offset = 0;
+  for (const b of parts) {
+    fan.levels.push({ offset, bytes: b.length });
+    fan.groups.push({ offset, end: offset + b.length, bytes: b.length });
+    offset += b.length;
+  }
+  const fanDecoder = new LevelDecoder(fan, 2 ** 20);
+  let words = 0;
+  parts.forEach((b, l) => (words += fanDecoder.add(l, b).words.length));
+  console.log(`web_test: a compact DAG of 8^19 paths expands to ${words} words`);
+  if (words > (fanDepth - 2) * 48 * 9 + 48 * 2) fail(`a compact DAG of 8^19 paths expanded to ${words} words, past 48 instances a level`);
+}
+
+// A DAG rewritten in place (the same inode) between its /meta and a range:
+// by a valid other file, then cut short (no longer valid): the range is
+// refused, with the server's reason for the second.
+{
+  const path = `${root}/rewritten.svdag`;
+  fs.copyFileSync(`${root}/${plainId}.svdag`, path);
+  const rplan = planOf(await (await fetch(`${base}/v1/dags/rewritten/meta`)).json());
+  const g = rplan.groups[2];
+  const rangeOfRewritten = () => fetchRange(`${base}/v1/dags/rewritten`, rplan, g.offset, g.bytes, () => {});
+  if ((await rangeOfRewritten()).length !== g.bytes) fail('a range of the file before it is rewritten');
+  fs.writeFileSync(path, fs.readFileSync(`${root}/${colourId}.svdag`));
+  await expectRefused('a DAG rewritten in place by another', rangeOfRewritten, 'the DAG changed on the server while it streamed');
+  fs.writeFileSync(path, fs.readFileSync(`${root}/${plainId}.svdag`).subarray(0, g.end));
+  await expectRefused('a DAG rewritten in place and cut short', rangeOfRewritten, 'a range of the DAG: the DAG rewritten is not valid: rewritten.svdag: ');
+  fs.unlinkSync(path);
+}
+
 server.close();
 console.log('web_test: ok');

@@ -54,6 +54,7 @@ const state = {
   levelsLoaded: 0,
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
+  waiting: null,      // the range the stream waits for: {first, last (its levels), got, bytes}
   gpuBytes: 0,        // of the texture the levels placed take
   budgetStop: null,   // why the stream stops short of the last level
   colour: false,      // the file has colours
@@ -81,6 +82,8 @@ function showProgress() {
   bar.value = state.bytesLoaded;
   let text = `level ${state.levelsLoaded} of ${state.levelCount} · ${megabytes(state.bytesLoaded)} of ${megabytes(state.bytesPlanned)}`;
   if (state.budgetStop) text += ` · ${state.budgetStop}`;
+  const w = state.waiting;
+  if (w) text += ` · waiting for the server: ${megabytes(w.got)} of ${megabytes(w.bytes)} of DAG level${w.first === w.last ? ` ${w.first}` : `s ${w.first} .. ${w.last}`}`;
   if (state.error) text = state.error;
   status.textContent = text;
 }
@@ -287,12 +290,17 @@ async function start() {
   // The coarse levels in one request, asked for before the GPU is set up
   // (which takes a second on a software rasteriser): one round trip before
   // the first picture instead of one per level.
-  const received = (got) => {
+  // A range's bytes as they come, counted for the bar and for the status
+  // line, which says what the page waits for (a slow server is seen as such).
+  const rangeOf = (first, last, bytes) => ({ first, last, got: 0, bytes });
+  const receiving = (range) => (got) => {
+    range.got += got;
     state.bytesLoaded += got;
     showProgress();
   };
   const prefix = coarsePrefix(plan.groups, plan.bytes);
-  const prefixBytes = fetchRange(dagUrl, plan, prefix.offset, prefix.length, received);
+  const prefixRange = rangeOf(0, prefix.count - 1, prefix.length);
+  const prefixBytes = fetchRange(dagUrl, plan, prefix.offset, prefix.length, receiving(prefixRange));
   prefixBytes.catch(() => {});  // awaited in the stream below, or the stream failed first
   tracer = new Tracer(canvas, { vertex, fragment });
   tracer.maxError = plan.colour ? plan.colour.maxError : 0;
@@ -324,7 +332,11 @@ async function start() {
   const decoder = new LevelDecoder(plan, maxRows * 2 ** tracer.rowShift);
   for (let l = 0; l < n && !state.error; ++l) {
     const g = plan.groups[l];
-    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, received);
+    const range = l < prefix.count ? prefixRange : rangeOf(l, l, g.bytes);
+    state.waiting = range;
+    showProgress();
+    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, receiving(range));
+    state.waiting = null;
     const { parts, words, above } = decoder.add(l, bytes);
     if (!parts) {
       // A compact level whose expansion alone passes the budget.
