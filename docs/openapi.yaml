@@ -293,6 +293,7 @@ paths:
                               offset: {type: integer}
                               bytes: {type: integer}
                               items: {type: integer, description: "the table entry's itemCount: nodes of the level (counts), cells (data), 1 (directory)"}
+                              xxh3: {type: string, description: "the table entry's checksum, XXH3-64 of the section's bytes, 16 hex digits (the viewer checks what it fetched against it)"}
                   metadata: {type: object}
         '404': {$ref: '#/components/responses/NotFound'}
         '400': {$ref: '#/components/responses/BadRequest'}

@@ -45,7 +45,8 @@ nlohmann::json colourSections(std::span<const uint8_t> bytes) {
                           {"level", entry.level},
                           {"offset", entry.offset},
                           {"bytes", entry.length},
-                          {"items", entry.itemCount}});
+                          {"items", entry.itemCount},
+                          {"xxh3", hex64(entry.checksum)}});  // the viewer checks the bytes it gets
   }
   return sections;
 }

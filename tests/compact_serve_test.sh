@@ -69,7 +69,8 @@ data = open(sys.argv[2], "rb").read()
 count = struct.unpack_from("<I", data, 16)[0]
 kinds = {6: "colour-directory", 7: "colour-counts", 8: "colour-data"}
 table = [struct.unpack_from("<IIQQQQ", data, 80 + 40 * i) for i in range(count)]
-expected = [{"kind": kinds[k], "level": l, "offset": o, "bytes": n, "items": items} for k, l, o, n, items, _ in table if k in kinds]
+expected = [{"kind": kinds[k], "level": l, "offset": o, "bytes": n, "items": items, "xxh3": f"{xxh3:016x}"}
+            for k, l, o, n, items, xxh3 in table if k in kinds]
 assert a["sections"] == expected and sum(s["bytes"] for s in expected) == a["bytes"], (a["sections"], expected)
 PY
 # Its preview is in colour: green is the largest channel of most of the

@@ -37,6 +37,7 @@ import sys
 import threading
 import time
 import urllib.parse
+import urllib.request
 
 import numpy as np
 from PIL import Image
@@ -58,6 +59,14 @@ file_bytes = os.path.getsize(dag_file)
 def fail(message):
     print(f"view_test: FAIL: {message}", file=sys.stderr)
     sys.exit(1)
+
+
+def xxh3_of(data):
+    # XXH3-64 as 16 hex digits, by the page's own xxh3.js (checked against xxHash by tests/web_test.mjs).
+    source = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "service", "web", "xxh3.js")
+    script = (f"import {{ xxh3Hex }} from {json.dumps('file://' + source)};"
+              "const c = []; for await (const b of process.stdin) c.push(b); console.log(xxh3Hex(new Uint8Array(Buffer.concat(c))));")
+    return subprocess.run(["/usr/bin/node", "--input-type=module", "-e", script], input=data, capture_output=True, check=True).stdout.decode().strip()
 
 
 class Counter:
@@ -396,8 +405,20 @@ try:
         return alter
 
     def garbled_bytes(dag, at, data):
-        # The bytes from file offset `at` of DAG `dag` replaced by `data` in whatever range holds them.
+        # The bytes from file offset `at` of DAG `dag` replaced by `data` in
+        # whatever range holds them, and the /meta's XXH3-64 of their section
+        # made theirs (a proxy that lies in both), so that what the page
+        # finds is the fault of their structure.
+        with urllib.request.urlopen(f"{base}/v1/dags/{dag}") as answer:
+            garbled = bytearray(answer.read())
+        garbled[at:at + len(data)] = data
         def alter(path, wanted, body):
+            if path == f"/v1/dags/{dag}/meta":
+                m = json.loads(body)
+                for s in m["levels"] + [c for a in m.get("attributes", []) for c in a["sections"]]:
+                    if s["offset"] <= at < s["offset"] + s["bytes"]:
+                        s["xxh3"] = xxh3_of(bytes(garbled[s["offset"]:s["offset"] + s["bytes"]]))
+                return json.dumps(m).encode()
             m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
             if path != f"/v1/dags/{dag}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - len(data):
                 return body

@@ -19,6 +19,7 @@
 import { planOf } from '../service/web/svdag.js';
 import { LevelDecoder } from '../service/web/decode.js';
 import { fetchRange, fetchText } from '../service/web/stream.js';
+import { xxh3Hex } from '../service/web/xxh3.js';
 import fs from 'node:fs';
 import http from 'node:http';
 
@@ -37,14 +38,18 @@ async function load(id) {
 }
 
 // Every level of the file through a LevelDecoder, as the page streams it;
-// `change(l, groupBytes)` may garble a level's range first. Returns the decoder and the plain levels.
-function decode(meta, bytes, change = () => {}) {
-  const plan = planOf(meta);
+// `change(l, groupBytes)` may garble a level's range first, and the /meta's
+// XXH3-64 of its sections is made the garbled bytes' (a /meta that lies
+// with them, so that the checks of their structure are what is tested),
+// unless `sums` is 'kept'. Returns the decoder and the plain levels.
+function decode(meta, bytes, change = () => {}, sums = 'fixed') {
+  const plan = planOf(JSON.parse(JSON.stringify(meta)));
   const decoder = new LevelDecoder(plan);
   const levels = [];
   plan.groups.forEach((g, l) => {
     const range = bytes.slice(g.offset, g.end);
     change(l, range, g);
+    if (sums === 'fixed') for (const s of g.sections) s.xxh3 = xxh3Hex(range.subarray(s.offset - g.offset, s.offset - g.offset + s.bytes));
     levels.push(decoder.add(l, range).words);
   });
   return { plan, decoder, levels };
@@ -68,9 +73,9 @@ function bricksOf(depth, levels) {
   return out;
 }
 
-function expectFault(what, meta, bytes, change, expected) {
+function expectFault(what, meta, bytes, change, expected, sums = 'fixed') {
   try {
-    decode(meta, bytes, change);
+    decode(meta, bytes, change, sums);
   } catch (e) {
     if (!String(e.message).includes(expected)) fail(`${what}: "${e.message}", expected "${expected}"`);
     console.log(`web_test: ${what}: "${e.message}"`);
@@ -142,9 +147,30 @@ expectFault('a block size of 2^8', coloured.meta, coloured.bytes, (l, range, g) 
   if (l === 4) range[at(g, colour.data[5])] = 8;
 }, 'colour level 5: block of 2^8 values');
 
+// Bytes that pass every check of their structure but are not the file's
+// (a voxel of a brick, a colour's residual, a compact leaf): the /meta's
+// XXH3-64 of the section tells, before they are shown.
+const leafLevel = plan.levels[depth - 2], lastColour = colour.data[depth];
+// The first byte of a brick that has set and clear bits, rotated: a voxel
+// moved, every count the same.
+const moveVoxel = (range, from) => {
+  let k = from;
+  while (range[k] === 0 || range[k] === 0xff) ++k;
+  range[k] = ((range[k] << 1) | (range[k] >> 7)) & 0xff;
+};
+expectFault('a voxel moved in a brick', coloured.meta, coloured.bytes, (l, range, g) => {
+  if (l === depth - 2) moveVoxel(range, at(g, leafLevel));
+}, `level ${depth - 2} of the DAG: the leaves section's bytes (${leafLevel.offset} .. ${leafLevel.offset + leafLevel.bytes}) have XXH3-64`, 'kept');
+expectFault("a colour's last residual bit", coloured.meta, coloured.bytes, (l, range, g) => {
+  if (l === depth - 2) range[at(g, lastColour) + lastColour.bytes - 1] ^= 0x01;
+}, `the colour-data section's bytes (${lastColour.offset} .. ${lastColour.offset + lastColour.bytes}) have XXH3-64`, 'kept');
 for (const id of compactIds) {
   const compact = await load(id);
   const cplan = planOf(compact.meta);
+  const leaves = cplan.levels[cplan.depth - 2];
+  expectFault(`${id}: a voxel moved in a leaf`, compact.meta, compact.bytes, (l, range, g) => {
+    if (l === cplan.depth - 2) moveVoxel(range, at(g, leaves));
+  }, 'the compact-leaves section', 'kept');
   const level1 = cplan.levels[1];
   // The first node of level 1: its first reference's position all ones, its transform 0.
   const refPast = (l, range, g) => {
@@ -180,6 +206,8 @@ function expectPlanFault(what, change, expected) {
 expectPlanFault('a checksum with a line break', (m) => (m.checksum = '0123\n4567'), 'checksum "0123\\n4567" is not 16 hex digits');
 expectPlanFault('no checksum', (m) => delete m.checksum, 'checksum undefined is not 16 hex digits');
 expectPlanFault('a level in the section table', (m) => (m.levels[1].offset = 80), "overlaps the section before it or the file's header and section table");
+expectPlanFault('a level without its XXH3-64', (m) => delete m.levels[2].xxh3, `interior section at ${coloured.meta.levels[2].offset} (${coloured.meta.levels[2].bytes} bytes) has no XXH3-64 of 16 hex digits`);
+expectPlanFault('a colour section without its XXH3-64', (m) => (m.attributes[0].sections[3].xxh3 = 'x'), `colour-counts section at ${coloured.meta.attributes[0].sections[3].offset} (${coloured.meta.attributes[0].sections[3].bytes} bytes) has no XXH3-64`);
 // Level 0 moved past the file's end (the file made longer to hold it): its range after level 1's.
 expectPlanFault('level 0 after level 1', (m) => {
   const end = 8 * Math.ceil(m.bytes / 8);
@@ -242,8 +270,9 @@ await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 *
   parts.push(new Uint8Array(new Uint32Array([1, 0x8000]).buffer));  // one leaf of no symmetry
   let offset = 0;
   for (const b of parts) {
-    fan.levels.push({ offset, bytes: b.length });
-    fan.groups.push({ offset, end: offset + b.length, bytes: b.length });
+    const section = { kind: 'compact', offset, bytes: b.length, xxh3: xxh3Hex(b) };
+    fan.levels.push(section);
+    fan.groups.push({ offset, end: offset + b.length, bytes: b.length, sections: [section] });
     offset += b.length;
   }
   const fanDecoder = new LevelDecoder(fan, 2 ** 20);

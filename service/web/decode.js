@@ -8,6 +8,7 @@
 import { checkLevel } from './svdag.js';
 import { ColourStream } from './colour.js';
 import { CompactExpander } from './compact.js';
+import { xxh3Hex } from './xxh3.js';
 
 export class LevelDecoder {
   // maxWords: the words the texture may hold (a compact level expanded past them is not built).
@@ -49,6 +50,14 @@ export class LevelDecoder {
       parts.starts = got.starts;
       parts.counts = got.counts;
       parts.data = got.data.map(([k, w, blockLog2, streamWord]) => [k, w, blockLog2, streamWord, this.colours.cells[k]]);
+    }
+    // Last, so that a fault the checks name is named: bytes that pass them
+    // and are not the file's (a proxy, a cache, a file rewritten in place
+    // while a range of it is sent) are never shown as the file.
+    for (const s of g.sections) {
+      const sum = xxh3Hex(part(s));
+      if (sum !== s.xxh3)
+        throw new Error(`level ${l} of the DAG: the ${s.kind} section's bytes (${s.offset} .. ${s.offset + s.bytes}) have XXH3-64 ${sum}, the /meta says ${s.xxh3}: they are not the file's bytes (reload the page)`);
     }
     this.placed.push(parts);
     return { parts, words, above };

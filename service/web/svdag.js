@@ -51,8 +51,11 @@ export function planOf(meta) {
   const all = [...meta.levels, ...(colour ? colour.sections : [])];
   // No section inside the 80-byte header or the table of (at least) the sections listed.
   let end = kHeaderBytes + kTableEntryBytes * all.length;
+  const fetched = new Set([...levels, ...(colour ? colour.sections : [])]);
   for (const s of all.sort((a, b) => a.offset - b.offset)) {
     const what = `the /meta's ${s.kind} section at ${s.offset} (${s.bytes} bytes)`;
+    // Its XXH3-64, which the page checks the bytes it gets against (decode.js).
+    if (fetched.has(s) && !(typeof s.xxh3 === 'string' && /^[0-9a-f]{16}$/.test(s.xxh3))) throw new Error(`${what} has no XXH3-64 of 16 hex digits`);
     if (!Number.isSafeInteger(s.offset) || !Number.isSafeInteger(s.bytes) || s.offset % 4 !== 0 || s.bytes < 0)
       throw new Error(`${what} is not a 4-aligned byte range`);
     if (s.offset < end) throw new Error(`${what} overlaps the section before it or the file's header and section table`);
@@ -121,7 +124,8 @@ function colourOf(meta, depth) {
 
 // Per DAG level l, the sections fetched with it (its level, its counts and
 // the colours of the octree levels its masks give) and the one byte range
-// [offset, end) that holds them; the directory goes with level 0.
+// [offset, end) that holds them ({offset, end, bytes, sections}); the
+// directory goes with level 0.
 function groupsOf(levels, colour, depth) {
   return levels.map((level, l) => {
     const parts = [level];
@@ -132,7 +136,7 @@ function groupsOf(levels, colour, depth) {
     }
     const offset = Math.min(...parts.map((s) => s.offset));
     const end = Math.max(...parts.map((s) => s.offset + s.bytes));
-    return { offset, end, bytes: end - offset };
+    return { offset, end, bytes: end - offset, sections: parts };
   });
 }
 
