@@ -208,6 +208,10 @@ expectPlanFault('no checksum', (m) => delete m.checksum, 'checksum undefined is 
 expectPlanFault('a level in the section table', (m) => (m.levels[1].offset = 80), "overlaps the section before it or the file's header and section table");
 expectPlanFault('a level without its XXH3-64', (m) => delete m.levels[2].xxh3, `interior section at ${coloured.meta.levels[2].offset} (${coloured.meta.levels[2].bytes} bytes) has no XXH3-64 of 16 hex digits`);
 expectPlanFault('a colour section without its XXH3-64', (m) => (m.attributes[0].sections[3].xxh3 = 'x'), `colour-counts section at ${coloured.meta.attributes[0].sections[3].offset} (${coloured.meta.attributes[0].sections[3].bytes} bytes) has no XXH3-64`);
+expectPlanFault('a colour section of level -1', (m) => {
+  m.attributes[0].sections.push({ ...m.attributes[0].sections[3], level: -1, offset: 8 * Math.ceil(m.bytes / 8) });
+  m.bytes += 8 * Math.ceil(m.bytes / 8) + 200;
+}, 'colour-counts section of level -1 is not a section');
 // Level 0 moved past the file's end (the file made longer to hold it): its range after level 1's.
 expectPlanFault('level 0 after level 1', (m) => {
   const end = 8 * Math.ceil(m.bytes / 8);

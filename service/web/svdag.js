@@ -100,7 +100,7 @@ function colourOf(meta, depth) {
   const colour = { encoding: encodings[attribute.encoding], maxError, directory: null, counts: [], data: [], sections: attribute.sections };
   for (const s of attribute.sections) {
     const what = `the /meta's ${s && s.kind} section of level ${s && s.level}`;
-    if (typeof s !== 'object' || s === null || !Number.isInteger(s.level) || !Number.isSafeInteger(s.items) || s.items < 0) throw new Error(`${what} is not a section`);
+    if (typeof s !== 'object' || s === null || !Number.isInteger(s.level) || s.level < 0 || !Number.isSafeInteger(s.items) || s.items < 0) throw new Error(`${what} is not a section`);
     const slot = s.kind === 'colour-directory' ? null : s.kind === 'colour-counts' ? colour.counts : s.kind === 'colour-data' ? colour.data : undefined;
     if (slot === undefined) throw new Error(`${what} is of no kind this viewer knows`);
     if (slot === null) {
