@@ -254,13 +254,25 @@ await expectRefused('a range answered with an error', range('/error'), 'answered
 // No body reads as an empty text (which the page then calls no JSON), not a TypeError.
 if ((await fetchText(`${own}/empty`, 1000).catch((e) => `${e.constructor.name} ${e.message}`)) !== '') fail('a /meta with no body: not read as empty');
 await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 ** 20), 'the answer passes 1048576 bytes');
+// A plan of compact levels `parts` (Uint8Arrays) back to back, as planOf gives one.
+function compactPlan(parts) {
+  const plan = { depth: parts.length + 1, compact: true, colour: null, levels: [], groups: [] };
+  let offset = 0;
+  for (const b of parts) {
+    const section = { kind: 'compact', offset, bytes: b.length, xxh3: xxh3Hex(b) };
+    plan.levels.push(section);
+    plan.groups.push({ offset, end: offset + b.length, bytes: b.length, sections: [section] });
+    offset += b.length;
+  }
+  return plan;
+}
+
 // A compact DAG of 21 levels whose one node per level refers to the one
 // node below it in all 8 octants, under 8 transforms: 8^19 paths, but
 // at most 48 (node, transform) instances a level, so the expansion is
 // small and quick (it keeps each instance once, never each path).
 {
   const fanDepth = 21, transforms = [0, 9, 18, 27, 36, 45, 5, 14];
-  const fan = { depth: fanDepth, compact: true, colour: null, levels: [], groups: [] };
   const parts = [];
   for (let l = 0; l < fanDepth - 2; ++l) {
     const b = new Uint8Array(16);
@@ -272,18 +284,29 @@ await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 *
     parts.push(b);
   }
   parts.push(new Uint8Array(new Uint32Array([1, 0x8000]).buffer));  // one leaf of no symmetry
-  let offset = 0;
-  for (const b of parts) {
-    const section = { kind: 'compact', offset, bytes: b.length, xxh3: xxh3Hex(b) };
-    fan.levels.push(section);
-    fan.groups.push({ offset, end: offset + b.length, bytes: b.length, sections: [section] });
-    offset += b.length;
-  }
-  const fanDecoder = new LevelDecoder(fan, 2 ** 20);
+  const fanDecoder = new LevelDecoder(compactPlan(parts), 2 ** 20);
   let words = 0;
   parts.forEach((b, l) => (words += fanDecoder.add(l, b).words.length));
   console.log(`web_test: a compact DAG of 8^19 paths expands to ${words} words`);
   if (words > (fanDepth - 2) * 48 * 9 + 48 * 2) fail(`a compact DAG of 8^19 paths expanded to ${words} words, past 48 instances a level`);
+}
+
+// A compact level of more nodes than its budget can build (30000 of 3
+// bytes, one referred to, in 20000 words): it stops as a level past the
+// budget, before its nodes are all read in as objects (or a Map is filled
+// past its 2^24 entries, a RangeError).
+{
+  const level = (nodes) => {
+    const b = new Uint8Array(8 + 3 * nodes);
+    b.set([8, 9, 10, 48, 0]);  // widths 8, 9, 10; the full group
+    for (let i = 0; i < nodes; ++i) b[8 + 3 * i] = 1;  // octant 0, an 8-bit reference to node 0, transform 0
+    return b;
+  };
+  const parts = [level(1), level(30000), level(1), new Uint8Array(new Uint32Array([1, 0]).buffer)];
+  const manyDecoder = new LevelDecoder(compactPlan(parts), 20000);
+  const stopped = parts.findIndex((b, l) => !manyDecoder.add(l, b).parts);
+  console.log(`web_test: a compact level of 30000 nodes in 20000 words: stopped before level ${stopped}`);
+  if (stopped !== 1) fail(`a compact level of 30000 nodes in 20000 words: stopped before level ${stopped}, not 1`);
 }
 
 // A DAG rewritten in place (the same inode) between its /meta and a range:

@@ -79,7 +79,13 @@ export class CompactExpander {
   // nodes a level may expand to here (a JavaScript Map's most entries).
   addLevel(l, bytes) {
     const leaves = l === this.depth - 2;
-    const level = leaves ? this.leafLevel(l, bytes) : this.interiorLevel(l, bytes);
+    let level;
+    try {
+      level = leaves ? this.leafLevel(l, bytes) : this.interiorLevel(l, bytes);
+    } catch (e) {
+      if (e === kTooLarge) return { words: null, abovePatched: false };
+      throw e;
+    }
     // The instances of this level: (node, transform) pairs, each once, in
     // the order the level above meets them.
     const instances = [], index = new Map();
@@ -179,7 +185,12 @@ export class CompactExpander {
     const body = bytes.subarray(8);
     const end = body.length;
     const nodes = [], nodeAt = new Map();
+    // Each node is an instance (every node below the root is referred to)
+    // of at least two plain words: past these the level cannot be built,
+    // so its nodes are not all read in (nor a Map past its 2^24 entries).
+    const most = Math.min(kMaxInstances, Math.floor((this.maxWords - this.words) / 2));
     for (let at = 0; at < end; ) {
+      if (nodes.length >= most) throw kTooLarge;
       if (end - at < 2) fault(`node at byte ${at} is cut short`);
       const header = body[at] | (body[at + 1] << 8);
       if (header === 0) fault(`node at byte ${at} is empty`);
