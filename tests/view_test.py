@@ -26,6 +26,8 @@
 #     with the fault named.
 #   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID
 #     [BOUNDED_FILE BOUNDED_ID]] (BOUNDED: a coloured DAG of bounded error, compared in colour too)
+import ctypes
+import ctypes.util
 import http.client
 import http.server
 import json
@@ -61,12 +63,13 @@ def fail(message):
     sys.exit(1)
 
 
+# XXH3-64 from libxxhash (the C library the files are written with), as 16 hex digits.
+_xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
+_xxh3.restype, _xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
+
+
 def xxh3_of(data):
-    # XXH3-64 as 16 hex digits, by the page's own xxh3.js (checked against xxHash by tests/web_test.mjs).
-    source = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "service", "web", "xxh3.js")
-    script = (f"import {{ xxh3Hex }} from {json.dumps('file://' + source)};"
-              "const c = []; for await (const b of process.stdin) c.push(b); console.log(xxh3Hex(new Uint8Array(Buffer.concat(c))));")
-    return subprocess.run(["/usr/bin/node", "--input-type=module", "-e", script], input=data, capture_output=True, check=True).stdout.decode().strip()
+    return f"{_xxh3(data, len(data)):016x}"
 
 
 class Counter:

@@ -19,7 +19,7 @@
 import { planOf } from '../service/web/svdag.js';
 import { LevelDecoder } from '../service/web/decode.js';
 import { fetchRange, fetchText } from '../service/web/stream.js';
-import { xxh3Hex } from '../service/web/xxh3.js';
+import { xxh3Hex, xxh3HexPausing } from '../service/web/xxh3.js';
 import fs from 'node:fs';
 import http from 'node:http';
 
@@ -42,16 +42,16 @@ async function load(id) {
 // XXH3-64 of its sections is made the garbled bytes' (a /meta that lies
 // with them, so that the checks of their structure are what is tested),
 // unless `sums` is 'kept'. Returns the decoder and the plain levels.
-function decode(meta, bytes, change = () => {}, sums = 'fixed') {
+async function decode(meta, bytes, change = () => {}, sums = 'fixed') {
   const plan = planOf(JSON.parse(JSON.stringify(meta)));
   const decoder = new LevelDecoder(plan);
   const levels = [];
-  plan.groups.forEach((g, l) => {
+  for (const [l, g] of plan.groups.entries()) {
     const range = bytes.slice(g.offset, g.end);
     change(l, range, g);
     if (sums === 'fixed') for (const s of g.sections) s.xxh3 = xxh3Hex(range.subarray(s.offset - g.offset, s.offset - g.offset + s.bytes));
-    levels.push(decoder.add(l, range).words);
-  });
+    levels.push((await decoder.add(l, range)).words);
+  }
   return { plan, decoder, levels };
 }
 
@@ -73,9 +73,9 @@ function bricksOf(depth, levels) {
   return out;
 }
 
-function expectFault(what, meta, bytes, change, expected, sums = 'fixed') {
+async function expectFault(what, meta, bytes, change, expected, sums = 'fixed') {
   try {
-    decode(meta, bytes, change, sums);
+    await decode(meta, bytes, change, sums);
   } catch (e) {
     if (!String(e.message).includes(expected)) fail(`${what}: "${e.message}", expected "${expected}"`);
     console.log(`web_test: ${what}: "${e.message}"`);
@@ -85,12 +85,12 @@ function expectFault(what, meta, bytes, change, expected, sums = 'fixed') {
 }
 
 const plain = await load(plainId);
-const plainBricks = bricksOf(plain.meta.header.depth, decode(plain.meta, plain.bytes).levels);
+const plainBricks = bricksOf(plain.meta.header.depth, (await decode(plain.meta, plain.bytes)).levels);
 console.log(`web_test: ${plainId}: ${plainBricks.length} bricks`);
 
 for (const id of compactIds) {
   const compact = await load(id);
-  const { plan, levels } = decode(compact.meta, compact.bytes);
+  const { plan, levels } = await decode(compact.meta, compact.bytes);
   if (!plan.compact) fail(`${id} is not compact`);
   const bricks = bricksOf(plan.depth, levels);
   const words = levels.reduce((n, w) => n + w.length, 0);
@@ -111,7 +111,7 @@ for (const id of compactIds) {
   const decoder = new LevelDecoder(plan, 20000);
   let words = 0, stopped = -1;
   for (let l = 0; l < plan.groups.length && stopped < 0; ++l) {
-    const got = decoder.add(l, compact.bytes.slice(plan.groups[l].offset, plan.groups[l].end));
+    const got = await decoder.add(l, compact.bytes.slice(plan.groups[l].offset, plan.groups[l].end));
     if (got.parts) words += got.words.length;
     else stopped = l;
   }
@@ -120,7 +120,7 @@ for (const id of compactIds) {
 }
 
 const coloured = await load(colourId);
-const { plan, decoder } = decode(coloured.meta, coloured.bytes);
+const { plan, decoder } = await decode(coloured.meta, coloured.bytes);
 const cells = decoder.colours.cells;
 plan.colour.data.forEach((s, k) => {
   if (cells[k] !== s.items) fail(`colour level ${k}: ${cells[k]} cells, the file's section holds ${s.items}`);
@@ -135,15 +135,15 @@ const flip = (l0, section, byte, mask) => (l, range, g) => {
   if (l === l0) range[at(g, section) + byte] ^= mask;
 };
 const depth = plan.depth;
-expectFault('a count changed', coloured.meta, coloured.bytes, flip(2, colour.counts[2], countStream(2), 1), 'colour counts of level 1: node 1: count of level 4 cells is 15');
-expectFault('a count width changed', coloured.meta, coloured.bytes, flip(3, colour.counts[3], 8, 0x20), 'colour counts of level 3');
+await expectFault('a count changed', coloured.meta, coloured.bytes, flip(2, colour.counts[2], countStream(2), 1), 'colour counts of level 1: node 1: count of level 4 cells is 15');
+await expectFault('a count width changed', coloured.meta, coloured.bytes, flip(3, colour.counts[3], 8, 0x20), 'colour counts of level 3');
 const dataHeader = (k) => 8 + 8 * Math.ceil(Math.ceil(colour.data[k].items / 2 ** coloured.bytes[colour.data[k].offset]) / 8);
-expectFault("a block header's width changed", coloured.meta, coloured.bytes, flip(depth - 2, colour.data[depth], dataHeader(depth) + 3, 0x0f), `colour level ${depth}: block 0`);
-expectFault("a block's base of 255 with residuals", coloured.meta, coloured.bytes, (l, range, g) => {
+await expectFault("a block header's width changed", coloured.meta, coloured.bytes, flip(depth - 2, colour.data[depth], dataHeader(depth) + 3, 0x0f), `colour level ${depth}: block 0`);
+await expectFault("a block's base of 255 with residuals", coloured.meta, coloured.bytes, (l, range, g) => {
   if (l === 3) range[at(g, colour.data[4]) + dataHeader(4)] = 255;
 }, 'colour level 4: block 0: channel 0 width');
-expectFault('a group offset changed', coloured.meta, coloured.bytes, flip(5, colour.data[6], 8, 1), 'colour level 6: group 0 starts at bit 1');
-expectFault('a block size of 2^8', coloured.meta, coloured.bytes, (l, range, g) => {
+await expectFault('a group offset changed', coloured.meta, coloured.bytes, flip(5, colour.data[6], 8, 1), 'colour level 6: group 0 starts at bit 1');
+await expectFault('a block size of 2^8', coloured.meta, coloured.bytes, (l, range, g) => {
   if (l === 4) range[at(g, colour.data[5])] = 8;
 }, 'colour level 5: block of 2^8 values');
 
@@ -158,17 +158,17 @@ const moveVoxel = (range, from) => {
   while (range[k] === 0 || range[k] === 0xff) ++k;
   range[k] = ((range[k] << 1) | (range[k] >> 7)) & 0xff;
 };
-expectFault('a voxel moved in a brick', coloured.meta, coloured.bytes, (l, range, g) => {
+await expectFault('a voxel moved in a brick', coloured.meta, coloured.bytes, (l, range, g) => {
   if (l === depth - 2) moveVoxel(range, at(g, leafLevel));
 }, `level ${depth - 2} of the DAG: the leaves section's bytes (${leafLevel.offset} .. ${leafLevel.offset + leafLevel.bytes}) have XXH3-64`, 'kept');
-expectFault("a colour's last residual bit", coloured.meta, coloured.bytes, (l, range, g) => {
+await expectFault("a colour's last residual bit", coloured.meta, coloured.bytes, (l, range, g) => {
   if (l === depth - 2) range[at(g, lastColour) + lastColour.bytes - 1] ^= 0x01;
 }, `the colour-data section's bytes (${lastColour.offset} .. ${lastColour.offset + lastColour.bytes}) have XXH3-64`, 'kept');
 for (const id of compactIds) {
   const compact = await load(id);
   const cplan = planOf(compact.meta);
   const leaves = cplan.levels[cplan.depth - 2];
-  expectFault(`${id}: a voxel moved in a leaf`, compact.meta, compact.bytes, (l, range, g) => {
+  await expectFault(`${id}: a voxel moved in a leaf`, compact.meta, compact.bytes, (l, range, g) => {
     if (l === cplan.depth - 2) moveVoxel(range, at(g, leaves));
   }, 'the compact-leaves section', 'kept');
   const level1 = cplan.levels[1];
@@ -183,10 +183,10 @@ for (const id of compactIds) {
     for (let bit = 8 * (o + 10) + tbits; bit < 8 * (o + 10) + width; ++bit) range[bit >> 3] |= 1 << (bit & 7);
     for (let bit = 8 * (o + 10); bit < 8 * (o + 10) + tbits; ++bit) range[bit >> 3] &= ~(1 << (bit & 7));
   };
-  expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, 'level 1 of the DAG: node at byte 0 refers to byte');
-  expectFault(`${id}: reference widths not increasing`, compact.meta, compact.bytes, flip(1, level1, 0, 0xff), 'reference widths');
-  expectFault(`${id}: a second group size`, compact.meta, compact.bytes, flip(2, cplan.levels[2], 3, 0x38 ^ 0x08), 'group of');
-  expectFault(`${id}: an empty node header`, compact.meta, compact.bytes, (l, range, g) => {
+  await expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, 'level 1 of the DAG: node at byte 0 refers to byte');
+  await expectFault(`${id}: reference widths not increasing`, compact.meta, compact.bytes, flip(1, level1, 0, 0xff), 'reference widths');
+  await expectFault(`${id}: a second group size`, compact.meta, compact.bytes, flip(2, cplan.levels[2], 3, 0x38 ^ 0x08), 'group of');
+  await expectFault(`${id}: an empty node header`, compact.meta, compact.bytes, (l, range, g) => {
     if (l === 1) range[at(g, level1) + 8] = range[at(g, level1) + 9] = 0;
   }, 'level 1 of the DAG: node at byte 0 is empty');
 }
@@ -254,6 +254,16 @@ await expectRefused('a range answered with an error', range('/error'), 'answered
 // No body reads as an empty text (which the page then calls no JSON), not a TypeError.
 if ((await fetchText(`${own}/empty`, 1000).catch((e) => `${e.constructor.name} ${e.message}`)) !== '') fail('a /meta with no body: not read as empty');
 await expectRefused('a /meta without end', () => fetchText(`${own}/endless`, 2 ** 20), 'the answer passes 1048576 bytes');
+// A long section's checksum pauses every 8 MB (the page's events run
+// between), and is xxHash's (XXH3_64bits of libxxhash 0.8.1 on these bytes).
+{
+  const long = new Uint8Array(17 * 2 ** 20).map((_, i) => Math.imul(i, 2654435761) >>> 24);
+  let pauses = 0;
+  const sum = await xxh3HexPausing(long, async () => ++pauses);
+  console.log(`web_test: XXH3-64 of 17 MB: ${sum}, ${pauses} pauses`);
+  if (sum !== '1134711f55d5878a' || sum !== xxh3Hex(long) || pauses !== 2) fail(`XXH3-64 of 17 MB with pauses: ${sum} after ${pauses} pauses, in one go ${xxh3Hex(long)}`);
+}
+
 // A plan of compact levels `parts` (Uint8Arrays) back to back, as planOf gives one.
 function compactPlan(parts) {
   const plan = { depth: parts.length + 1, compact: true, colour: null, levels: [], groups: [] };
@@ -286,7 +296,7 @@ function compactPlan(parts) {
   parts.push(new Uint8Array(new Uint32Array([1, 0x8000]).buffer));  // one leaf of no symmetry
   const fanDecoder = new LevelDecoder(compactPlan(parts), 2 ** 20);
   let words = 0;
-  parts.forEach((b, l) => (words += fanDecoder.add(l, b).words.length));
+  for (const [l, b] of parts.entries()) words += (await fanDecoder.add(l, b)).words.length;
   console.log(`web_test: a compact DAG of 8^19 paths expands to ${words} words`);
   if (words > (fanDepth - 2) * 48 * 9 + 48 * 2) fail(`a compact DAG of 8^19 paths expanded to ${words} words, past 48 instances a level`);
 }
@@ -304,7 +314,8 @@ function compactPlan(parts) {
   };
   const parts = [level(1), level(30000), level(1), new Uint8Array(new Uint32Array([1, 0]).buffer)];
   const manyDecoder = new LevelDecoder(compactPlan(parts), 20000);
-  const stopped = parts.findIndex((b, l) => !manyDecoder.add(l, b).parts);
+  let stopped = -1;
+  for (let l = 0; l < parts.length && stopped < 0; ++l) if (!(await manyDecoder.add(l, parts[l])).parts) stopped = l;
   console.log(`web_test: a compact level of 30000 nodes in 20000 words: stopped before level ${stopped}`);
   if (stopped !== 1) fail(`a compact level of 30000 nodes in 20000 words: stopped before level ${stopped}, not 1`);
 }

@@ -8,7 +8,10 @@
 import { checkLevel } from './svdag.js';
 import { ColourStream } from './colour.js';
 import { CompactExpander } from './compact.js';
-import { xxh3Hex } from './xxh3.js';
+import { xxh3HexPausing } from './xxh3.js';
+
+// Between 8 MB of a checksum: the page's events (a drag, a redraw) run.
+const pause = () => new Promise((resolve) => setTimeout(resolve, 0));
 
 export class LevelDecoder {
   // maxWords: the words the texture may hold (a compact level expanded past them is not built).
@@ -20,11 +23,11 @@ export class LevelDecoder {
     this.placed = [];     // each level's parts
   }
 
-  // Levels in order, root first. Returns {parts, words, above}: above, the
-  // parts of level l-1 when this level completed them (a compact level's
-  // references), to go to the GPU again; else null; parts null when a
-  // compact level's expansion passes maxWords. Throws on any fault.
-  add(l, bytes) {
+  // Levels in order, root first. Resolves to {parts, words, above}: above,
+  // the parts of level l-1 when this level completed them (a compact
+  // level's references), to go to the GPU again; else null; parts null when
+  // a compact level's expansion passes maxWords. Rejects on any fault.
+  async add(l, bytes) {
     const plan = this.plan, g = plan.groups[l];
     const part = (s) => bytes.subarray(s.offset - g.offset, s.offset - g.offset + s.bytes);
     let words, above = null;
@@ -55,7 +58,7 @@ export class LevelDecoder {
     // and are not the file's (a proxy, a cache, a file rewritten in place
     // while a range of it is sent) are never shown as the file.
     for (const s of g.sections) {
-      const sum = xxh3Hex(part(s));
+      const sum = await xxh3HexPausing(part(s), pause);
       if (sum !== s.xxh3)
         throw new Error(`level ${l} of the DAG: the ${s.kind} section's bytes (${s.offset} .. ${s.offset + s.bytes}) have XXH3-64 ${sum}, the /meta says ${s.xxh3}: they are not the file's bytes (reload the page)`);
     }

@@ -337,7 +337,7 @@ async function start() {
     showProgress();
     const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, receiving(range));
     state.waiting = null;
-    const { parts, words, above } = decoder.add(l, bytes);
+    const { parts, words, above } = await decoder.add(l, bytes);
     if (!parts) {
       // A compact level whose expansion alone passes the budget.
       state.budgetStop = `stopped at ${l} of ${plan.levels.length} levels: ${l + 1} would need more than ${megabytes(budget)} of GPU memory, ${limit}`;

@@ -55,10 +55,33 @@ const mix16 = (view, at, s) => fold(read64(view, at) ^ secret64(s), read64(view,
 
 // The checksum of `bytes` (a Uint8Array) as 16 hex digits, as the /meta gives it.
 export function xxh3Hex(bytes) {
-  return xxh3(bytes).toString(16).padStart(16, '0');
+  return hex(run(steps(bytes)));
 }
 
+// The same, awaiting pause() after every 8 MB: a page stays responsive
+// while a level of 100 MB is checked.
+export async function xxh3HexPausing(bytes, pause) {
+  const it = steps(bytes);
+  for (let step = it.next(); ; step = it.next()) {
+    if (step.done) return hex(step.value);
+    await pause();
+  }
+}
+
+const hex = (h) => h.toString(16).padStart(16, '0');
+const run = (it) => {
+  for (;;) {
+    const step = it.next();
+    if (step.done) return step.value;
+  }
+};
+
 export function xxh3(bytes) {
+  return run(steps(bytes));
+}
+
+// The hash as a generator that yields every 8 MB of a long input.
+function* steps(bytes) {
   const len = bytes.length;
   const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
   if (len === 0) return avalanche64(secret64(56) ^ secret64(64));
@@ -90,7 +113,7 @@ export function xxh3(bytes) {
     acc += mix16(view, len - 16, 136 - 17);
     return avalanche(acc & M64);
   }
-  return long(bytes, len);
+  return yield* long(bytes, len);
 }
 
 // acc[lane] as 32-bit halves: lo in acc[2 * lane], hi in acc[2 * lane + 1];
@@ -104,14 +127,12 @@ function accumulate512(acc, words, w, key, k) {
     let sum = acc[o] + dLo;
     acc[o] = sum >>> 0;
     acc[o + 1] = (acc[o + 1] + dHi + (sum > 0xffffffff ? 1 : 0)) >>> 0;
-    // acc[lane] += kLo * kHi (32 x 32 -> 64, from 16-bit halves)
-    const a0 = kLo & 0xffff, a1 = kLo >>> 16, b0 = kHi & 0xffff, b1 = kHi >>> 16;
-    const mid = a0 * b1 + a1 * b0;
-    const low = a0 * b0 + (mid % 65536) * 65536;
-    const carry = low > 0xffffffff ? 1 : 0;
-    const high = a1 * b1 + Math.floor(mid / 65536) + carry;
+    // acc[lane] += kLo * kHi (32 x 32 -> 64): the low half exact from imul,
+    // the high half the double product's, within 2^11 of it, rounded.
+    const low = Math.imul(kLo, kHi) >>> 0;
+    const high = Math.round((kLo * kHi - low) / 4294967296);
     const i = 2 * lane;
-    sum = acc[i] + (low >>> 0);
+    sum = acc[i] + low;
     acc[i] = sum >>> 0;
     acc[i + 1] = (acc[i + 1] + high + (sum > 0xffffffff ? 1 : 0)) >>> 0;
   }
@@ -134,7 +155,15 @@ function scramble(acc, s) {
   }
 }
 
-function long(bytes, len) {
+// Blocks [from, to) of 1 KB, each scrambled after.
+function accumulateBlocks(acc, words, from, to) {
+  for (let b = from; b < to; ++b) {
+    for (let s = 0; s < 16; ++s) accumulate512(acc, words, 256 * b + 16 * s, kSecretWords, 2 * s);
+    scramble(acc, kSecret.length - 64);
+  }
+}
+
+function* long(bytes, len) {
   const acc = new Float64Array(16);
   [P32_3, P64_1, P64_2, P64_3, P64_4, P32_2, P64_5, P32_1].forEach((p, lane) => {
     acc[2 * lane] = Number(p & 0xffffffffn);
@@ -143,9 +172,10 @@ function long(bytes, len) {
   const words = wordsOf(bytes);
   const stripesPerBlock = (kSecret.length - 64) / 8, blockBytes = 64 * stripesPerBlock;
   const blocks = Math.floor((len - 1) / blockBytes);
-  for (let b = 0; b < blocks; ++b) {
-    for (let s = 0; s < stripesPerBlock; ++s) accumulate512(acc, words, (b * blockBytes + 64 * s) / 4, kSecretWords, 2 * s);
-    scramble(acc, kSecret.length - 64);
+  const perPause = 8192;  // blocks: 8 MB
+  for (let b = 0; b < blocks; b += perPause) {
+    accumulateBlocks(acc, words, b, Math.min(blocks, b + perPause));
+    if (b + perPause < blocks) yield;
   }
   const stripes = Math.floor((len - 1 - blockBytes * blocks) / 64);
   for (let s = 0; s < stripes; ++s) accumulate512(acc, words, (blocks * blockBytes + 64 * s) / 4, kSecretWords, 2 * s);
