@@ -333,7 +333,7 @@ async function start() {
   for (let l = 0; l < n && !state.error; ++l) {
     const g = plan.groups[l];
     const range = l < prefix.count ? prefixRange : rangeOf(l, l, g.bytes);
-    state.waiting = range;
+    state.waiting = range.got < range.bytes ? range : null;  // a prefix already in: no wait
     showProgress();
     const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, receiving(range));
     state.waiting = null;
