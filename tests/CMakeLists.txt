@@ -9,6 +9,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/voxel_set_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/colour_rewrite_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/compact_colour_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_file_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/compact_walk_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/encodings_test.cpp
@@ -22,6 +23,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/formats/mesh/off_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/ply_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/polygon_test.cpp
+  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/stl_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream_test.cpp
   ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store_test.cpp
@@ -96,6 +98,8 @@ target_link_libraries(make_lattice_dag PRIVATE svodag::formats)
 add_test(NAME serve_attack
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply
           $<TARGET_FILE:make_lattice_dag>)
+add_test(NAME serve_colour
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_colour_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/colour)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME colour_resume_after_kill
