@@ -26,6 +26,8 @@
 #     with the fault named.
 #   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID
 #     [BOUNDED_FILE BOUNDED_ID]] (BOUNDED: a coloured DAG of bounded error, compared in colour too)
+import ctypes
+import ctypes.util
 import http.client
 import http.server
 import json
@@ -37,6 +39,7 @@ import sys
 import threading
 import time
 import urllib.parse
+import urllib.request
 
 import numpy as np
 from PIL import Image
@@ -58,6 +61,15 @@ file_bytes = os.path.getsize(dag_file)
 def fail(message):
     print(f"view_test: FAIL: {message}", file=sys.stderr)
     sys.exit(1)
+
+
+# XXH3-64 from libxxhash (the C library the files are written with), as 16 hex digits.
+_xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
+_xxh3.restype, _xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
+
+
+def xxh3_of(data):
+    return f"{_xxh3(data, len(data)):016x}"
 
 
 class Counter:
@@ -396,8 +408,20 @@ try:
         return alter
 
     def garbled_bytes(dag, at, data):
-        # The bytes from file offset `at` of DAG `dag` replaced by `data` in whatever range holds them.
+        # The bytes from file offset `at` of DAG `dag` replaced by `data` in
+        # whatever range holds them, and the /meta's XXH3-64 of their section
+        # made theirs (a proxy that lies in both), so that what the page
+        # finds is the fault of their structure.
+        with urllib.request.urlopen(f"{base}/v1/dags/{dag}") as answer:
+            garbled = bytearray(answer.read())
+        garbled[at:at + len(data)] = data
         def alter(path, wanted, body):
+            if path == f"/v1/dags/{dag}/meta":
+                m = json.loads(body)
+                for s in m["levels"] + [c for a in m.get("attributes", []) for c in a["sections"]]:
+                    if s["offset"] <= at < s["offset"] + s["bytes"]:
+                        s["xxh3"] = xxh3_of(bytes(garbled[s["offset"]:s["offset"] + s["bytes"]]))
+                return json.dumps(m).encode()
             m = re.fullmatch(r"bytes=(\d+)-(\d+)", wanted)
             if path != f"/v1/dags/{dag}" or not m or not int(m.group(1)) <= at <= int(m.group(2)) + 1 - len(data):
                 return body
@@ -453,6 +477,17 @@ try:
                 fail(f"{what}: the page says \"{shown}\" ({json.dumps(s)[:300]}), expected \"{expected}\"")
             print(f"view_test: {what}: \"{shown}\" after {s['levelsLoaded']} of {s['levelCount']} levels")
     hostile(cases, dag_id, 0)
+    # A server that holds the DAG's bytes (and its 30 s stall far off): the
+    # page says what it waits for.
+    Hostile.alter, Hostile.stall = None, True
+    driver.get(f"{page_base}/view/{dag_id}?width={kSize}&height={kSize}&case=held{fragment}")
+    deadline, shown = time.time() + 120, ""
+    while time.time() < deadline and "waiting" not in shown:
+        time.sleep(0.05)
+        shown = driver.find_element("id", "status").text
+    if not re.search(r"· waiting for the server: 0\.00 MB of [0-9.]+ MB of DAG levels? 0( \.\. [0-9]+)?$", shown):
+        fail(f"a server that holds the ranges: the page says \"{shown}\", not what it waits for")
+    print(f"view_test: a server that holds the ranges: \"{shown}\"")
     Hostile.alter, Hostile.stall = None, False
     Hostile.unstall.set()
 

@@ -13,7 +13,7 @@
 
 import { planOf, coarseBox } from './svdag.js';
 import { LevelDecoder } from './decode.js';
-import { fetchRange, fetchWatched, setStallSeconds } from './stream.js';
+import { fetchRange, fetchText, setStallSeconds } from './stream.js';
 import { OrbitCamera } from './camera.js';
 import { Tracer } from './tracer.js';
 
@@ -21,6 +21,8 @@ import { Tracer } from './tracer.js';
 // pixels (a hostile or mistyped address) would hang the browser's renderer.
 const kMaxSide = 4096;
 const side = (x) => Math.min(kMaxSide, Math.floor(x));
+// The most a /meta or a shader may be (a /meta at depth 21 with colour is some 20 KB).
+const kMaxTextBytes = 4 * 2 ** 20;
 
 const query = new URLSearchParams(location.search);
 const number = (key, fallback) => {
@@ -52,6 +54,7 @@ const state = {
   levelsLoaded: 0,
   bytesPlanned: 0,
   bytesLoaded: 0,     // level bytes received
+  waiting: null,      // the range the stream waits for: {first, last (its levels), got, bytes}
   gpuBytes: 0,        // of the texture the levels placed take
   budgetStop: null,   // why the stream stops short of the last level
   colour: false,      // the file has colours
@@ -79,6 +82,8 @@ function showProgress() {
   bar.value = state.bytesLoaded;
   let text = `level ${state.levelsLoaded} of ${state.levelCount} · ${megabytes(state.bytesLoaded)} of ${megabytes(state.bytesPlanned)}`;
   if (state.budgetStop) text += ` · ${state.budgetStop}`;
+  const w = state.waiting;
+  if (w) text += ` · waiting for the server: ${megabytes(w.got)} of ${megabytes(w.bytes)} of DAG level${w.first === w.last ? ` ${w.first}` : `s ${w.first} .. ${w.last}`}`;
   if (state.error) text = state.error;
   status.textContent = text;
 }
@@ -240,24 +245,6 @@ function fitCamera() {
   cameraSet = true;
 }
 
-async function text(url) {
-  const { response, read } = await fetchWatched(url, { credentials: 'omit', referrerPolicy: 'no-referrer' });
-  const decoder = new TextDecoder();
-  let body = '';
-  for (let chunk = await read(); !chunk.done; chunk = await read()) body += decoder.decode(chunk.value, { stream: true });
-  body += decoder.decode();
-  if (!response.ok) {
-    let message = `${url}: ${response.status}`;
-    try {
-      message = JSON.parse(body).error || message;
-    } catch (ignored) {
-      // not JSON: the status says it
-    }
-    throw new Error(message);
-  }
-  return body;
-}
-
 // The first DAG levels (each with its colour sections, svdag.js groupsOf)
 // that lie within 64 KB of the first one's start and a 20th of the file
 // (the file packs them in order, with at most 7 bytes of padding between),
@@ -287,9 +274,9 @@ async function start() {
   title.textContent = id;
   document.title = `${id} · svodag`;
   const [vertex, fragment, metaText] = await Promise.all([
-    text('/web/fullscreen.vert.glsl'),
-    text('/web/trace.frag.glsl'),
-    text(`${dagUrl}/meta`),
+    fetchText('/web/fullscreen.vert.glsl', kMaxTextBytes),
+    fetchText('/web/trace.frag.glsl', kMaxTextBytes),
+    fetchText(`${dagUrl}/meta`, kMaxTextBytes),
   ]);
   let meta;
   try {
@@ -303,12 +290,17 @@ async function start() {
   // The coarse levels in one request, asked for before the GPU is set up
   // (which takes a second on a software rasteriser): one round trip before
   // the first picture instead of one per level.
-  const received = (got) => {
+  // A range's bytes as they come, counted for the bar and for the status
+  // line, which says what the page waits for (a slow server is seen as such).
+  const rangeOf = (first, last, bytes) => ({ first, last, got: 0, bytes });
+  const receiving = (range) => (got) => {
+    range.got += got;
     state.bytesLoaded += got;
     showProgress();
   };
   const prefix = coarsePrefix(plan.groups, plan.bytes);
-  const prefixBytes = fetchRange(dagUrl, plan.checksum, prefix.offset, prefix.length, received);
+  const prefixRange = rangeOf(0, prefix.count - 1, prefix.length);
+  const prefixBytes = fetchRange(dagUrl, plan, prefix.offset, prefix.length, receiving(prefixRange));
   prefixBytes.catch(() => {});  // awaited in the stream below, or the stream failed first
   tracer = new Tracer(canvas, { vertex, fragment });
   tracer.maxError = plan.colour ? plan.colour.maxError : 0;
@@ -340,8 +332,12 @@ async function start() {
   const decoder = new LevelDecoder(plan, maxRows * 2 ** tracer.rowShift);
   for (let l = 0; l < n && !state.error; ++l) {
     const g = plan.groups[l];
-    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan.checksum, g.offset, g.bytes, received);
-    const { parts, words, above } = decoder.add(l, bytes);
+    const range = l < prefix.count ? prefixRange : rangeOf(l, l, g.bytes);
+    state.waiting = range.got < range.bytes ? range : null;  // a prefix already in: no wait
+    showProgress();
+    const bytes = l < prefix.count ? (await prefixBytes).subarray(g.offset - prefix.offset, g.end - prefix.offset) : await fetchRange(dagUrl, plan, g.offset, g.bytes, receiving(range));
+    state.waiting = null;
+    const { parts, words, above } = await decoder.add(l, bytes);
     if (!parts) {
       // A compact level whose expansion alone passes the budget.
       state.budgetStop = `stopped at ${l} of ${plan.levels.length} levels: ${l + 1} would need more than ${megabytes(budget)} of GPU memory, ${limit}`;
