@@ -145,15 +145,35 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
                                          const ByteSink& write) {
   const int tbits = transformBits(group);
   auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
+  // The nodes are visited in stored order and their children's references
+  // looked up at random: the loops ask for what they read a few steps ahead
+  // (clamped, not branched on: GCC drops a prefetch under a condition).
+  constexpr size_t kAhead = 16;
   std::array<uint64_t, 65> needing{};
-  for (const SymChild& c : level.children) ++needing[bitsFor(valueOf(c))];
+  const size_t children = level.children.size();
+  for (size_t c = 0; c < children; ++c) {
+    __builtin_prefetch(&referenceOf[level.children[std::min(c + kAhead, children - 1)].node]);
+    ++needing[bitsFor(valueOf(level.children[c]))];
+  }
   const std::array<uint8_t, 3> widths = chooseWidths(needing);
 
   std::vector<uint8_t> bytes = {widths[0],     widths[1], widths[2], uint8_t(groupSize(group)),
                                 rootTransform, 0,         0,         0};
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
-  for (uint32_t i : order) {
+  for (size_t k = 0; k < order.size(); ++k) {
+    // Node order[k + 2a]: where its children are; order[k + a]: its
+    // children; order[k + a / 2]: their references.
+    const uint32_t far = order[std::min(k + 2 * kAhead, order.size() - 1)];
+    const uint32_t near = order[std::min(k + kAhead, order.size() - 1)];
+    const uint32_t next = order[std::min(k + kAhead / 2, order.size() - 1)];
+    __builtin_prefetch(&level.firstChild[far]);
+    __builtin_prefetch(&level.masks[far]);
+    __builtin_prefetch(level.children.data() + level.firstChild[near]);
+    __builtin_prefetch(level.children.data() + level.firstChild[near + 1] - 1);
+    for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
+      __builtin_prefetch(&referenceOf[level.children[c].node]);
+    const uint32_t i = order[k];
     offsetOf[i] = written + bytes.size() - compact::kLevelPrefixBytes;
     uint32_t header = 0;
     std::array<int, 8> codes{};

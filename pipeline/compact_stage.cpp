@@ -137,12 +137,18 @@ class NodeFolder {
     out.level.firstChild.reserve(size_t(plainNodes + 1));
     out.level.children.reserve(size_t(plainWords - plainNodes));
     out.stabilizer.reserve(size_t(plainNodes));
+    grow();  // never empty: prefetch() needs a slot to point at
   }
-  // The node's index among the distinct nodes folded so far.
-  uint32_t add(const SymNodeKey& key, uint64_t stabilizer) {
+  // Asks for the slot a key of this hash probes first: the table is read at
+  // random, so the fold waits on memory unless the slot is on its way.
+  void prefetch(uint64_t hash) const {
+    __builtin_prefetch(table_.data() + (uint32_t(hash) & (table_.size() - 1)));
+  }
+  // The node's index among the distinct nodes folded so far; `hash`: hashOf(key).
+  uint32_t add(const SymNodeKey& key, uint64_t hash, uint64_t stabilizer) {
     SymLevel& level = out_.level;
     if (4 * (level.nodeCount() + 1) > 3 * table_.size()) grow();  // at most 3/4 full
-    const uint32_t tag = uint32_t(hashOf(key));
+    const uint32_t tag = uint32_t(hash);
     for (size_t at = tag & (table_.size() - 1);; at = (at + 1) & (table_.size() - 1)) {
       const Slot slot = table_[at];
       if (slot.id == kEmpty) {
@@ -235,6 +241,11 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
 
 // Plain nodes read and classified at a time, on the threads.
 constexpr size_t kBatchNodes = 16384;
+// How many keys ahead the fold prefetches their first slots: about a miss's
+// latency of folding work.
+constexpr size_t kFoldAhead = 16;
+// The same for the map of the level below, in nodes (up to 8 children each).
+constexpr size_t kMapAhead = 4;
 
 // One plain node as read: its child mask and its children's classes.
 struct PlainNode {
@@ -256,6 +267,7 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   map.transform.reserve(size_t(plain.nodes));
   std::vector<PlainNode> batch;
   std::vector<NodeClass> classes;
+  std::vector<uint64_t> hashes;  // of the classes' keys, computed on the threads
   for (uint64_t word = 0; !reader.done();) {
     batch.clear();
     while (!reader.done() && batch.size() < kBatchNodes) {
@@ -271,23 +283,44 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
         const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
         if (ordinal >= below.node.size())
           throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
+        node.kids[c].node = ordinal;  // its class below, once the batch is read
+      }
+      map.starts.add(word);
+      word += 1 + uint64_t(n);
+    }
+    // The map below is read at random: the children of a node kMapAhead
+    // nodes on are asked for while this one's are looked up.
+    for (size_t i = 0; i < batch.size(); ++i) {
+      if (i + kMapAhead < batch.size()) {
+        const PlainNode& ahead = batch[i + kMapAhead];
+        for (int c = 0, n = std::popcount(ahead.mask); c < n; ++c) {
+          __builtin_prefetch(&below.node[ahead.kids[c].node]);
+          __builtin_prefetch(&below.transform[ahead.kids[c].node]);
+        }
+      }
+      PlainNode& node = batch[i];
+      for (int c = 0, n = std::popcount(node.mask); c < n; ++c) {
+        const uint32_t ordinal = node.kids[c].node;
         const uint8_t transform = below.transform[ordinal];
         node.kids[c] = {below.node[ordinal], uint8_t(transform & ~kSymmetric)};
         // Most classes are their own image under no transform but the identity.
         node.stabilizers[c] = transform & kSymmetric ? below.stabilizer[node.kids[c].node] : 1;
       }
-      map.starts.add(word);
-      word += 1 + uint64_t(n);
     }
     // The classes are independent of each other; the folding is in order.
     classes.resize(batch.size());
+    hashes.resize(batch.size());
     const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
     onThreads(threads, [&](int t) {
-      for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i)
+      for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i) {
         classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
+        hashes[i] = hashOf(classes[i].representative);
+      }
     });
-    for (const NodeClass& cls : classes) {
-      id.push_back(folder.add(cls.representative, cls.stabilizer));
+    for (size_t i = 0; i < classes.size(); ++i) {
+      if (i + kFoldAhead < classes.size()) folder.prefetch(hashes[i + kFoldAhead]);
+      const NodeClass& cls = classes[i];
+      id.push_back(folder.add(cls.representative, hashes[i], cls.stabilizer));
       map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
     }
   }
