@@ -14,30 +14,41 @@ using namespace colourfile;
 
 namespace {
 
-// Bits, least significant first in each byte (the compact levels' order).
+// Bits, least significant first in each byte (the compact levels' order),
+// gathered in a word: whole bytes go to `out`, the one being filled stays.
 class BitWriter {
  public:
   explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
   // Hands every whole byte to `sink` and keeps only the one being filled.
   void drain(const std::function<void(std::span<const uint8_t>)>& sink) {
-    const size_t whole = used_ ? out_.size() - 1 : out_.size();
-    sink(std::span<const uint8_t>(out_).first(whole));
-    out_.erase(out_.begin(), out_.begin() + ptrdiff_t(whole));
+    sink(std::span<const uint8_t>(out_));
+    out_.clear();
   }
   void put(uint64_t value, int width) {
-    while (width > 0) {
-      if (used_ == 0) out_.push_back(0);
-      const int take = std::min(width, 8 - used_);
-      out_.back() |= uint8_t((value & ((uint64_t{1} << take) - 1)) << used_);
-      value >>= take;
-      width -= take;
-      used_ = (used_ + take) & 7;
+    if (width > 32) {
+      put(value & 0xffffffffu, 32);
+      put(value >> 32, width - 32);
+      return;
     }
+    pending_ |= (value & ((uint64_t{1} << width) - 1)) << used_;
+    used_ += width;
+    while (used_ >= 8) {
+      out_.push_back(uint8_t(pending_));
+      pending_ >>= 8;
+      used_ -= 8;
+    }
+  }
+  // The byte being filled, its unused bits zero.
+  void finish() {
+    if (used_) out_.push_back(uint8_t(pending_));
+    pending_ = 0;
+    used_ = 0;
   }
 
  private:
   std::vector<uint8_t>& out_;
-  int used_ = 0;  // bits of the last byte in use
+  uint64_t pending_ = 0;  // bits not yet in a whole byte
+  int used_ = 0;          // how many
 };
 
 // `width` (<= 64) bits from bit `bit` of `bytes`. Bits past the end read as
@@ -106,17 +117,38 @@ struct BlockCode {
   std::array<int, 3> width{};
 };
 
-BlockCode codeBlock(std::span<const Srgb8> values, int step) {
+// A block's least and greatest value per channel.
+struct BlockRange {
+  std::array<uint8_t, 3> lo{255, 255, 255};
+  std::array<uint8_t, 3> hi{0, 0, 0};
+  void add(const BlockRange& o) {
+    for (size_t c = 0; c < 3; ++c) {
+      lo[c] = std::min(lo[c], o.lo[c]);
+      hi[c] = std::max(hi[c], o.hi[c]);
+    }
+  }
+};
+
+BlockRange rangeOf(std::span<const Srgb8> values) {
+  BlockRange r;
+  for (const Srgb8& v : values)
+    for (size_t c = 0; c < 3; ++c) {
+      r.lo[c] = std::min(r.lo[c], v[c]);
+      r.hi[c] = std::max(r.hi[c], v[c]);
+    }
+  return r;
+}
+
+BlockCode codeBlock(const BlockRange& range, int step) {
   BlockCode code;
-  for (int c = 0; c < 3; ++c) {
-    uint8_t lo = 255, hi = 0;
-    for (const Srgb8& v : values) lo = std::min(lo, v[size_t(c)]), hi = std::max(hi, v[size_t(c)]);
+  for (size_t c = 0; c < 3; ++c) {
+    const uint8_t lo = range.lo[c], hi = range.hi[c];
     const int levels = (hi - lo) / step + 1;
     // The grid of steps centred on [lo, hi] (bounded error): the values sit
     // mid-step, not all at its bottom, so a flat block decodes to its middle.
     const int slack = levels * step - 1 - (hi - lo);
-    code.base[size_t(c)] = uint8_t(lo - std::min(int(lo), slack / 2));
-    code.width[size_t(c)] = std::bit_width(unsigned(levels - 1));
+    code.base[c] = uint8_t(lo - std::min(int(lo), slack / 2));
+    code.width[c] = std::bit_width(unsigned(levels - 1));
   }
   return code;
 }
@@ -276,6 +308,99 @@ std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level) {
   std::copy(widths.begin(), widths.end(), out.begin() + 8);
   BitWriter bits(out);
   for (size_t i = 0; i < values.size(); ++i) bits.put(values[i], widths[i % size_t(n)]);
+  bits.finish();
+  return out;
+}
+
+CountSections encodeCountSections(const DagView& dag,
+                                  const std::function<void(int)>& doneWithLevel) {
+  const int depth = dag.depth;
+  const int brickLevel = depth - 2;
+  CountSections out;
+  out.sections.resize(size_t(brickLevel));
+  // Of the child level (interior): bit w set when word w starts a node, and
+  // per 64 words the starts before (a reference's node index).
+  std::vector<uint64_t> starts, startsBefore;
+  std::vector<uint8_t> childWidths;
+  std::vector<uint64_t> childFieldBits;
+  uint64_t childRecordBits = 0;
+  std::vector<uint64_t> sums;
+  for (int l = brickLevel - 1; l >= 0; --l) {
+    const auto words = dag.interior[size_t(l)];
+    const int n = depth - l - 1;  // stored fields: levels l+2 .. depth
+    const bool childIsLeaf = l + 1 == brickLevel;
+    const std::span<const uint32_t> childWords =
+        childIsLeaf ? std::span<const uint32_t>() : dag.interior[size_t(l) + 1];
+    const std::span<const uint8_t> childSection =
+        childIsLeaf ? std::span<const uint8_t>()
+                    : std::span<const uint8_t>(out.sections[size_t(l) + 1]);
+    const uint64_t childHeader = 8 + (uint64_t(n - 1) + 7) / 8 * 8;
+    // The node's cells of levels l+2 .. depth into sums[0 .. n).
+    const auto sumNode = [&](size_t at, int children) {
+      sums.assign(size_t(n), 0);
+      for (int c = 0; c < children; ++c) {
+        const uint32_t ref = words[at + 1 + size_t(c)];
+        if (childIsLeaf) {
+          const uint64_t mask = dag.leaves[ref];
+          sums[0] += occupiedOctants(mask);
+          sums[1] += uint64_t(std::popcount(mask));
+          continue;
+        }
+        sums[0] += uint64_t(std::popcount(childMaskOf(childWords[ref])));
+        const uint64_t before = starts[ref >> 6] & ((uint64_t{1} << (ref & 63)) - 1);
+        const uint64_t node = startsBefore[ref >> 6] + uint64_t(std::popcount(before));
+        for (int f = 0; f + 1 < n; ++f)
+          sums[size_t(f) + 1] += readBits(childSection.subspan(size_t(childHeader)),
+                                          node * childRecordBits + childFieldBits[size_t(f)],
+                                          childWidths[size_t(f)]);
+      }
+    };
+    std::vector<uint8_t> widths(size_t(n), 1);
+    std::vector<uint64_t> levelStarts(words.size() / 64 + 1, 0);
+    if (l == 0) {
+      const int children = std::popcount(childMaskOf(words[0]));
+      sumNode(0, children);
+      out.totals = {1, uint64_t(children)};
+      out.totals.insert(out.totals.end(), sums.begin(), sums.end());
+    } else {
+      // Pass 1: the least width of each field; pass 2: the records.
+      for (size_t at = 0; at < words.size();) {
+        const int children = std::popcount(childMaskOf(words[at]));
+        levelStarts[at >> 6] |= uint64_t{1} << (at & 63);
+        sumNode(at, children);
+        for (int f = 0; f < n; ++f)
+          widths[size_t(f)] =
+              std::max<uint8_t>(widths[size_t(f)], uint8_t(std::bit_width(sums[size_t(f)])));
+        at += 1 + size_t(children);
+      }
+      std::vector<uint8_t>& section = out.sections[size_t(l)];
+      section.assign(8 + (size_t(n) + 7) / 8 * 8, 0);
+      const uint32_t first = uint32_t(l + 2), levels = uint32_t(n);
+      std::memcpy(section.data(), &first, 4);
+      std::memcpy(section.data() + 4, &levels, 4);
+      std::copy(widths.begin(), widths.end(), section.begin() + 8);
+      BitWriter bits(section);
+      for (size_t at = 0; at < words.size();) {
+        const int children = std::popcount(childMaskOf(words[at]));
+        sumNode(at, children);
+        for (int f = 0; f < n; ++f) bits.put(sums[size_t(f)], widths[size_t(f)]);
+        at += 1 + size_t(children);
+      }
+      bits.finish();
+    }
+    // This level is the next one's child level; the one below is done with.
+    if (doneWithLevel) doneWithLevel(l + 1);
+    starts = std::move(levelStarts);
+    startsBefore.assign(starts.size() + 1, 0);
+    for (size_t w = 0; w < starts.size(); ++w)
+      startsBefore[w + 1] = startsBefore[w] + uint64_t(std::popcount(starts[w]));
+    childWidths = widths;
+    childFieldBits.assign(size_t(n), 0);
+    for (int f = 1; f < n; ++f)
+      childFieldBits[size_t(f)] = childFieldBits[size_t(f) - 1] + widths[size_t(f) - 1];
+    childRecordBits = childFieldBits.back() + widths.back();
+  }
+  if (doneWithLevel) doneWithLevel(0);
   return out;
 }
 
@@ -292,15 +417,34 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
   std::array<std::vector<uint64_t>, kMaxBlockLog2 + 1> groupStarts;
   values.rewind();
   uint64_t seen = 0;
-  for (size_t n; (n = fill(values, buffer)) > 0; seen += n)
-    for (int b = kMinBlockLog2; b <= kMaxBlockLog2; ++b)
-      for (size_t at = 0; at < n; at += size_t{1} << b) {
+  // The smallest blocks' ranges, merged for the larger ones (a chunk is a
+  // whole number of the largest blocks, so blocks never straddle chunks).
+  std::vector<BlockRange> ranges;
+  for (size_t n; (n = fill(values, buffer)) > 0; seen += n) {
+    ranges.clear();
+    const size_t small = size_t{1} << kMinBlockLog2;
+    for (size_t at = 0; at < n; at += small)
+      ranges.push_back(
+          rangeOf(std::span<const Srgb8>(buffer).subspan(at, std::min(small, n - at))));
+    for (int b = kMinBlockLog2; b <= kMaxBlockLog2; ++b) {
+      if (b > kMinBlockLog2) {
+        // ranges[i] becomes block i of size 2^b: the pair below it merged.
+        const size_t halves = ranges.size();
+        for (size_t i = 0; 2 * i < halves; ++i) {
+          BlockRange r = ranges[2 * i];
+          if (2 * i + 1 < halves) r.add(ranges[2 * i + 1]);
+          ranges[i] = r;
+        }
+        ranges.resize((halves + 1) / 2);
+      }
+      const size_t size = size_t{1} << b;
+      for (size_t i = 0, at = 0; at < n; ++i, at += size) {
         if (((seen + at) >> b) % kBlocksPerGroup == 0)
           groupStarts[size_t(b)].push_back(bits[size_t(b)]);
-        const auto block =
-            std::span<const Srgb8>(buffer).subspan(at, std::min(size_t{1} << b, n - at));
-        bits[size_t(b)] += blockBits(codeBlock(block, step), block.size());
+        bits[size_t(b)] += blockBits(codeBlock(ranges[i], step), std::min(size, n - at));
       }
+    }
+  }
   if (seen != values.count)
     throw Error(ErrorKind::Internal, "colour level of " + std::to_string(values.count) +
                                          " cells gave " + std::to_string(seen) + " values");
@@ -336,16 +480,23 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
       if (block % kBlocksPerGroup == 0 && starts[block / kBlocksPerGroup] != bitAt)
         throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");
       const auto cells = std::span<const Srgb8>(buffer).subspan(at, std::min(blockValues, n - at));
-      const BlockCode code = codeBlock(cells, step);
+      const BlockCode code = codeBlock(rangeOf(cells), step);
       for (int c = 0; c < 3; ++c) writer.put(code.base[size_t(c)], 8);
       for (int c = 0; c < 3; ++c) writer.put(uint64_t(code.width[size_t(c)]), 4);
-      for (const Srgb8& v : cells)
-        for (int c = 0; c < 3; ++c)
-          writer.put(uint64_t((v[size_t(c)] - code.base[size_t(c)]) / step), code.width[size_t(c)]);
+      if (step == 1) {
+        for (const Srgb8& v : cells)
+          for (size_t c = 0; c < 3; ++c)
+            writer.put(uint64_t(v[c] - code.base[c]), code.width[c]);
+      } else {
+        for (const Srgb8& v : cells)
+          for (size_t c = 0; c < 3; ++c)
+            writer.put(uint64_t((v[c] - code.base[c]) / step), code.width[c]);
+      }
       bitAt += blockBits(code, cells.size());
     }
     writer.drain(count);
   }
+  writer.finish();
   count(out);  // the last byte, its unused bits zero
   if (length != bestBytes + 8)
     throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");

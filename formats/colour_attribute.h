@@ -62,6 +62,17 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
 
 // The bytes of the count section (kind 7) of DAG level l.
 std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level);
+// The writer's: every count section of a plain DAG made bottom-up in its
+// final widths (encodeCounts of countCells, byte for byte), each level
+// reading the one below it from its section, with no u64 per count held.
+// `doneWithLevel(l)` is called once DAG level l (0 = the root .. depth-2 =
+// the bricks) is no longer read, so its caller may release it.
+struct CountSections {
+  std::vector<std::vector<uint8_t>> sections;  // [l], empty for l = 0
+  std::vector<uint64_t> totals;                // k = 0 .. depth
+};
+CountSections encodeCountSections(const DagView& dag,
+                                  const std::function<void(int)>& doneWithLevel);
 
 // The colour data section (kind 8) of one octree level: the values pulled
 // from `next` (which fills its span and returns how many it gave, 0 at the

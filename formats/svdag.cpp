@@ -339,7 +339,7 @@ struct MappedLevel {
   std::span<const uint8_t> bytes;
 };
 
-std::span<const uint8_t> levelBytes(const LevelSource& level, std::vector<MappedLevel>& mapped) {
+std::span<const uint8_t> levelBytes(const LevelSource& level, MappedLevel& mapped) {
   if (level.file.empty()) return level.bytes;
   struct stat st {};
   const int fd = openRegularFile(level.file, st);
@@ -352,8 +352,8 @@ std::span<const uint8_t> levelBytes(const LevelSource& level, std::vector<Mapped
   }
   ::close(fd);
   m.bytes = {m.mapping.data(), size_t(m.mapping.size())};
-  mapped.push_back(std::move(m));
-  return mapped.back().bytes;
+  mapped = std::move(m);
+  return mapped.bytes;
 }
 
 // The values of one colour level, from memory or from a file of raw triples
@@ -425,14 +425,14 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
 
   // Colour: the counts of every level, from the DAG (before anything is written).
   std::vector<MappedLevel> mapped;
-  CellCounts cellCounts;
+  CountSections countSections;
   if (colour) {
-    mapped.reserve(levels.size());
+    mapped.resize(levels.size());
     DagView dag;
     dag.depth = depth;
     std::vector<std::span<const uint8_t>> compactLevels;
     for (size_t l = 0; l < levels.size(); ++l) {
-      const auto bytes = levelBytes(levels[l], mapped);
+      const auto bytes = levelBytes(levels[l], mapped[l]);
       if (write.symmetryGroup)
         compactLevels.push_back(bytes);
       else if (l + 1 < levels.size())
@@ -441,13 +441,24 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
         dag.leaves = {reinterpret_cast<const uint64_t*>(bytes.data()), bytes.size() / 8};
     }
     // A compact level's counts are per stored node (docs/format.md, section 16).
-    cellCounts = write.symmetryGroup ? countCompactCells(depth, compactLevels) : countCells(dag);
+    if (write.symmetryGroup) {
+      const CellCounts cellCounts = countCompactCells(depth, compactLevels);
+      countSections.totals = cellCounts.totals;
+      countSections.sections.resize(size_t(depth) - 2);
+      for (int l = 1; l < depth - 2; ++l)
+        countSections.sections[size_t(l)] = encodeCounts(cellCounts, l);
+    } else {
+      // A level's pages leave the resident set once its counts are made
+      // (docs/memory.md): the levels are copied from their files below.
+      countSections = encodeCountSections(dag, [&](int l) { mapped[size_t(l)] = {}; });
+    }
+    mapped.clear();
     for (int k = 0; k <= depth; ++k)
-      if (write.colourLevels[size_t(k)].cells != cellCounts.totals[size_t(k)])
+      if (write.colourLevels[size_t(k)].cells != countSections.totals[size_t(k)])
         throw Error(ErrorKind::Internal, path + ": colour level " + std::to_string(k) + " gives " +
                                              std::to_string(write.colourLevels[size_t(k)].cells) +
                                              " colours, the level has " +
-                                             std::to_string(cellCounts.totals[size_t(k)]) +
+                                             std::to_string(countSections.totals[size_t(k)]) +
                                              " cells");
   }
 
@@ -502,8 +513,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       std::memcpy(dir.data() + 8, &entry, sizeof entry);
       put(i, dir, 1);
     } else if (kind == colourfile::kCounts) {
-      const std::vector<uint8_t> bytes = encodeCounts(cellCounts, int(level));
-      put(i, bytes, levels[level].nodes);
+      put(i, countSections.sections[level], levels[level].nodes);
+      countSections.sections[level] = {};
     } else if (kind == colourfile::kData && !write.colourLevels[level].coded.empty()) {
       const auto coded = write.colourLevels[level].coded;
       if (coded.size() < 8 || coded[2] != write.colourMaxError)

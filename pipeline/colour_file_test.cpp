@@ -361,4 +361,28 @@ TEST(ColourFile, TheWriterRefusesColoursThatDoNotFitTheLevels) {
   EXPECT_FALSE(std::filesystem::exists(scratch("bad.svdag")));
 }
 
+// The writer's count sections, made level by level in their final widths,
+// are the bytes of the counts as u64 encoded (what the reader recomputes),
+// and each DAG level is let go once, after the level above it is counted.
+TEST(ColourFile, CountSectionsMadeInTheirWidthsAreTheCountsEncoded) {
+  for (int depth : {3, 4, 5, 6, 7}) {
+    for (uint64_t seed : {1u, 2u, 3u}) {
+      SCOPED_TRACE("depth " + std::to_string(depth) + " seed " + std::to_string(seed));
+      const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed)));
+      const CellCounts counts = countCells(dag.view());
+      std::vector<int> released;
+      const CountSections sections =
+          encodeCountSections(dag.view(), [&](int l) { released.push_back(l); });
+      EXPECT_EQ(sections.totals, counts.totals);
+      ASSERT_EQ(sections.sections.size(), size_t(depth - 2));
+      EXPECT_TRUE(sections.sections[0].empty());
+      for (int l = 1; l < depth - 2; ++l)
+        EXPECT_EQ(sections.sections[size_t(l)], encodeCounts(counts, l)) << "level " << l;
+      std::vector<int> expected;
+      for (int l = depth - 2; l >= 0; --l) expected.push_back(l);
+      EXPECT_EQ(released, expected);
+    }
+  }
+}
+
 }  // namespace svodag

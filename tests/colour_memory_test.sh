@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The memory bar with colour (issue 19, docs/memory.md): a coloured build
+# holds --memory to 1.1 times after its tiles too (the colour merge and the
+# writer's counts and colour levels).
+#   tests/colour_memory_test.sh SVODAG_BINARY DATA_DIR
+set -euo pipefail
+svodag=$1
+data=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail() { echo "colour_memory_test: FAIL: $*" >&2; exit 1; }
+
+# The head scan's PLY (vertex colours) at depth 12 on one thread: its
+# counts held as u64 beside its mapped levels took 2.6 times 64 MiB.
+/usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/small.svdag" \
+  --depth 12 --threads 1 --memory 64M --progress none >"$work/out" 2>&1 ||
+  fail "the build with --memory 64M failed: $(cat "$work/out")"
+kb=$(cat "$work/rss")
+[ "$kb" -le $((64 * 1024 * 11 / 10)) ] ||
+  fail "the coloured depth-12 build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MiB)"
+"$svodag" verify "$work/small.svdag" >/dev/null || fail "verify of the --memory 64M file"
+echo "colour_memory_test: ok ($kb kB)"
