@@ -26,10 +26,14 @@ class BitWriter {
   }
   void put(uint64_t value, int width) {
     if (width > 32) {
-      put(value & 0xffffffffu, 32);
-      put(value >> 32, width - 32);
-      return;
+      putNarrow(value & 0xffffffffu, 32);
+      putNarrow(value >> 32, width - 32);
+    } else {
+      putNarrow(value, width);
     }
+  }
+  // At most 32 bits: the coder's hot path, one call per value.
+  [[gnu::always_inline]] void putNarrow(uint64_t value, int width) {
     pending_ |= (value & ((uint64_t{1} << width) - 1)) << used_;
     used_ += width;
     while (used_ >= 8) {
@@ -483,14 +487,19 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
       const BlockCode code = codeBlock(rangeOf(cells), step);
       for (int c = 0; c < 3; ++c) writer.put(code.base[size_t(c)], 8);
       for (int c = 0; c < 3; ++c) writer.put(uint64_t(code.width[size_t(c)]), 4);
+      // A value's three residuals one after the other: at most 24 bits.
+      const int w0 = code.width[0], w01 = w0 + code.width[1], all = w01 + code.width[2];
       if (step == 1) {
         for (const Srgb8& v : cells)
-          for (size_t c = 0; c < 3; ++c)
-            writer.put(uint64_t(v[c] - code.base[c]), code.width[c]);
+          writer.putNarrow(uint64_t(v[0] - code.base[0]) | uint64_t(v[1] - code.base[1]) << w0 |
+                               uint64_t(v[2] - code.base[2]) << w01,
+                           all);
       } else {
         for (const Srgb8& v : cells)
-          for (size_t c = 0; c < 3; ++c)
-            writer.put(uint64_t((v[c] - code.base[c]) / step), code.width[c]);
+          writer.putNarrow(uint64_t((v[0] - code.base[0]) / step) |
+                               uint64_t((v[1] - code.base[1]) / step) << w0 |
+                               uint64_t((v[2] - code.base[2]) / step) << w01,
+                           all);
       }
       bitAt += blockBits(code, cells.size());
     }
