@@ -68,8 +68,9 @@ void appendSrgb(const std::vector<Linear16>& colours, std::vector<uint8_t>& out)
   const size_t at = out.size();
   out.resize(at + 3 * colours.size());
   uint8_t* to = out.data() + at;
+  const uint8_t* srgb = linear16ToSrgb8Table();
   for (const Linear16& c : colours)
-    for (uint16_t v : c) *to++ = linear16ToSrgb8(v);
+    for (uint16_t v : c) *to++ = srgb[v];
 }
 
 TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum>& sums,
@@ -82,6 +83,7 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum
   const uint64_t voxelCount = voxels.voxelCount();
   std::vector<uint8_t> voxelTriples(3 * voxelCount);
   std::vector<uint64_t> unknown(voxelCount / 64 + 1, 0);  // voxel i without a colour: bit i
+  const uint8_t* srgb = linear16ToSrgb8Table();
   {
     const uint64_t octantMask = (uint64_t{1} << (3 * tileDepth - 3)) - 1;
     std::vector<CellColourSum>& octants = levels.back();
@@ -100,7 +102,7 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum
             const std::array<uint16_t, 3> colour = meanColour(sums[s]);
             for (int k = 0; k < 3; ++k) {
               cell.rgb[k] += colour[size_t(k)];
-              triple[k] = linear16ToSrgb8(colour[size_t(k)]);
+              triple[k] = srgb[colour[size_t(k)]];
             }
             ++cell.known;
           } else {
@@ -141,7 +143,7 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum
         for (int v = 0; v < n; ++v, ++index)
           if (unknown[index / 64] >> (index % 64) & 1)
             for (int k = 0; k < 3; ++k)
-              voxelTriples[3 * index + size_t(k)] = linear16ToSrgb8(above[octant][size_t(k)]);
+              voxelTriples[3 * index + size_t(k)] = srgb[above[octant][size_t(k)]];
         ++octant;
       }
     bytes.insert(bytes.end(), voxelTriples.begin(), voxelTriples.end());

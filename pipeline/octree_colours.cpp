@@ -8,7 +8,7 @@
 
 namespace svodag {
 
-uint8_t linear16ToSrgb8(uint16_t value) {
+const uint8_t* linear16ToSrgb8Table() {
   // Every 16-bit value's code, made once: a pow per channel per cell was a
   // fifth of a coloured build's time.
   static const std::array<uint8_t, 65536> table = [] {
@@ -16,8 +16,10 @@ uint8_t linear16ToSrgb8(uint16_t value) {
     for (size_t i = 0; i < t.size(); ++i) t[i] = linearToSrgb8(float(double(i) / 65535.0));
     return t;
   }();
-  return table[value];
+  return table.data();
 }
+
+uint8_t linear16ToSrgb8(uint16_t value) { return linear16ToSrgb8Table()[value]; }
 
 VoxelLinearColours voxelColoursOf(const VoxelSet& set, const std::vector<ColourSum>& sums) {
   VoxelLinearColours out;

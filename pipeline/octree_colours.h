@@ -27,6 +27,8 @@ VoxelLinearColours voxelColoursOf(const VoxelSet& set, const std::vector<ColourS
 
 // A 16-bit linear channel as the octree's colours store it: 8-bit sRGB.
 uint8_t linear16ToSrgb8(uint16_t value);
+// The same codes as a table of 65536, for loops over many values (no call each).
+const uint8_t* linear16ToSrgb8Table();
 
 // Every octree node's colour, indexed as octreeNodeIndex() numbers them.
 // `voxels` must be in the order of the DAG's voxels (decodeDag's).
