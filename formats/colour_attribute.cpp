@@ -354,9 +354,9 @@ CountSections encodeCountSections(const DagView& dag,
         const uint64_t before = starts[ref >> 6] & ((uint64_t{1} << (ref & 63)) - 1);
         const uint64_t node = startsBefore[ref >> 6] + uint64_t(std::popcount(before));
         for (int f = 0; f + 1 < n; ++f)
-          sums[size_t(f) + 1] += readBits(childSection.subspan(size_t(childHeader)),
-                                          node * childRecordBits + childFieldBits[size_t(f)],
-                                          childWidths[size_t(f)]);
+          sums[size_t(f) + 1] +=
+              readBits(childSection.subspan(size_t(childHeader)),
+                       node * childRecordBits + childFieldBits[size_t(f)], childWidths[size_t(f)]);
       }
     };
     std::vector<uint8_t> widths(size_t(n), 1);
