@@ -149,7 +149,8 @@ std::vector<TextureRef> readTextureList(const WorkLayout& work) {
 std::vector<Texture> loadTextures(const BuildContext& c) {
   std::vector<Texture> textures = readTextures(
       readTextureList(c.work),
-      c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader);
+      c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader,
+      c.options.sideFilesUnder);
   uint64_t bytes = 0;
   for (const Texture& t : textures) bytes += t.bytes();
   if (bytes > c.memory.textures) {

@@ -10,6 +10,7 @@
 #include <mutex>
 
 #include "core/error.h"
+#include "formats/mesh/side_files.h"
 #include "formats/texture_reader.h"
 
 namespace svodag {
@@ -135,7 +136,8 @@ ReaderModule loadReader(const std::string& path) {
 }  // namespace
 
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
-                                  const std::string& readerPath) {
+                                  const std::string& readerPath,
+                                  const std::string& sideFilesUnder) {
   std::vector<Texture> textures;
   const bool needsReader =
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
@@ -147,7 +149,11 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
     }
     SvodagTextureImage image{};
     char error[512] = {};
-    if (reader.read(ref.path.c_str(), &image, error, sizeof error) != 0)
+    const int fd = openSideFile(ref.path, sideFilesUnder, ref.place + ": texture");
+    const std::string opened = "/proc/self/fd/" + std::to_string(fd);
+    const int failed = reader.read(opened.c_str(), &image, error, sizeof error);
+    ::close(fd);
+    if (failed != 0)
       throw Error(ErrorKind::Input, ref.place + ": texture " + ref.path + ": " + error);
     std::vector<float> rgb(image.rgb, image.rgb + size_t(image.width) * size_t(image.height) * 3);
     reader.free(&image);

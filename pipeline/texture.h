@@ -42,8 +42,12 @@ std::string defaultTextureReaderPath();
 
 // Reads every texture (Error Input naming the texture's place - the .mtl
 // line - and the file when one cannot be read; Error Usage when the module
-// cannot be loaded from `readerPath`).
+// cannot be loaded from `readerPath`). Each file is opened by
+// openSideFile (confined under `sideFilesUnder` unless it is empty) and read
+// through that descriptor: the scan's check of a texture does not hold for
+// the tiles, which read it later.
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
-                                  const std::string& readerPath = defaultTextureReaderPath());
+                                  const std::string& readerPath = defaultTextureReaderPath(),
+                                  const std::string& sideFilesUnder = "");
 
 }  // namespace svodag

@@ -482,13 +482,17 @@ class GltfTriangleStream final : public TriangleStream {
     Files& f = *static_cast<Files*>(files);
     try {
       out->clear();
-      if (!f.under.empty() && !isSideFileUnder(path, f.under)) {
-        *err = "not a regular file under the folder of side files";
-        return false;
-      }
+      // Checked as it is opened: a symlink or FIFO swapped in since fileExists is refused.
+      const int fd = openSideFile(path, f.under, path);
       f.read.push_back(path);
-      readFileInChunks(
-          path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
+      try {
+        readDescriptorInChunks(
+            fd, path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      ::close(fd);
       return true;
     } catch (const Error& e) {
       *err = e.what();

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 
 #include "core/error.h"
 #include "formats/mesh/mapped_file.h"
@@ -38,7 +39,17 @@ int32_t MtlTextures::add(TextureRef texture) {
 
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
              MtlTextures& textures, const std::string& sideFilesUnder) {
-  MappedFile file(MeshSource{path, std::nullopt});
+  // Checked as it is opened (side_files.h): a symlink swapped in since the OBJ's check is seen.
+  const int fd = openSideFile(path, sideFilesUnder, path);
+  std::optional<MappedFile> mapped;
+  try {
+    mapped.emplace(MeshSource{path, std::nullopt, fd});
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);  // the mapping keeps the file
+  const MappedFile& file = *mapped;
   text::LineReader lines(path, text::textStart(path, file.begin(), file.end()), file.end(),
                          /*joinContinuations=*/true);
   const std::string folder = std::filesystem::path(path).parent_path().string();

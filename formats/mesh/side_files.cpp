@@ -1,6 +1,8 @@
 #include "formats/mesh/side_files.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <climits>
@@ -65,6 +67,25 @@ bool isSideFileUnder(const std::string& path, const std::string& under) {
   struct stat info {};
   return !root.empty() && !real.empty() && isBeneath(real, root) &&
          ::stat(real.c_str(), &info) == 0 && S_ISREG(info.st_mode);
+}
+
+int openSideFile(const std::string& path, const std::string& under, const std::string& place) {
+  const std::string at = place + ": side file " + path + ": ";
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+  if (fd < 0) throwInputError(at + std::strerror(errno));
+  struct stat info {};
+  std::string why;
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    why = std::string("not a regular file") + (S_ISFIFO(info.st_mode) ? " (a FIFO)" : "");
+  } else if (!under.empty()) {
+    const std::string root = realPath(under);
+    const std::string real = realPath("/proc/self/fd/" + std::to_string(fd));  // what was opened
+    if (root.empty() || real.empty() || !isBeneath(real, root))
+      why = "resolves outside the folder side files are confined to (a symlink?)";
+  }
+  if (why.empty()) return fd;
+  ::close(fd);
+  throwInputError(at + why);
 }
 
 }  // namespace svodag

@@ -26,4 +26,13 @@ std::string resolveSideFile(std::string_view name, const std::string& folder,
 // that looks for files itself.
 bool isSideFileUnder(const std::string& path, const std::string& under);
 
+// Opens the side file at `path` (as resolveSideFile returned it, maybe
+// scans ago) for reading and checks what was opened, not the name: a
+// regular file (a FIFO swapped in is refused, never waited on) and, with
+// `under` non-empty, one whose real path lies under `under` (a symlink
+// swapped in since the check is refused). Returns the descriptor, the
+// caller's to close; throws Error(Input) "PLACE: side file PATH: WHY". For
+// the readers that open a side file after the scan (pipeline's textures).
+int openSideFile(const std::string& path, const std::string& under, const std::string& place);
+
 }  // namespace svodag
