@@ -427,4 +427,34 @@ TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
   EXPECT_EQ(colours[1].texture, 1);
 }
 
+TEST(MtlAttack, ALibraryOrImageSpelledManyWaysIsReadOnce) {
+  // ./a.mtl, .//a.mtl, a symlink: one file, read once; each spelling read
+  // whole would make an OBJ of N names cost N times the library (and N textures).
+  const std::string folder = tempPath("spellings");
+  std::filesystem::remove_all(folder);
+  std::filesystem::create_directories(folder);
+  writeFile("spellings/one.png", "not read by this test");
+  std::filesystem::create_symlink("one.png", folder + "/link.png");
+  writeFile("spellings/a.mtl",
+            "newmtl m\nmap_Kd one.png\nnewmtl n\nmap_Kd ./one.png\nnewmtl o\nmap_Kd link.png\n");
+  std::filesystem::create_symlink("a.mtl", folder + "/b.mtl");
+  std::string obj = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n";
+  std::string spelling = "a.mtl";
+  for (int k = 0; k < 200; ++k, spelling = "./" + spelling) obj += "mtllib " + spelling + "\n";
+  obj += "mtllib .//a.mtl b.mtl\nusemtl m\nf 1/1 2/1 3/1\nusemtl o\nf 1/1 2/1 3/1\n";
+  const std::string path = writeFile("spellings/m.obj", obj);
+  auto stream = openTriangleStream(path, withColour());
+  std::vector<Triangle> part;
+  std::vector<SurfaceColour> colours;
+  while (stream->next(part, 64) > 0)
+    colours.insert(colours.end(), stream->colours()->begin(), stream->colours()->end());
+  EXPECT_EQ(stream->filesRead(), std::vector<std::string>{folder + "/a.mtl"});
+  ASSERT_EQ(stream->textures().size(), 1u);
+  EXPECT_EQ(stream->textures()[0].path, folder + "/one.png");
+  ASSERT_EQ(colours.size(), 2u);
+  EXPECT_EQ(colours[0].texture, 0);
+  EXPECT_EQ(colours[1].texture, 0);
+  std::filesystem::remove_all(folder);
+}
+
 }  // namespace svodag

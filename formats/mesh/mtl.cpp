@@ -30,9 +30,9 @@ int optionArity(std::string_view option) {
 
 }  // namespace
 
-int32_t MtlTextures::add(TextureRef texture) {
+int32_t MtlTextures::add(TextureRef texture, uint64_t device, uint64_t inode) {
   const auto [at, added] =
-      index.try_emplace({texture.path, texture.wrapU, texture.wrapV}, int32_t(list.size()));
+      index.try_emplace({device, inode, texture.wrapU, texture.wrapV}, int32_t(list.size()));
   if (added) list.push_back(std::move(texture));
   return at->second;
 }
@@ -119,7 +119,8 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     if (::stat(texture.path.c_str(), &info) != 0 || !S_ISREG(info.st_mode))
       throwInputError(where + ": texture " + texture.path + ": not a regular file" +
                       (S_ISFIFO(info.st_mode) ? " (a FIFO)" : ""));
-    current->texture = textures.add(std::move(texture));
+    current->texture =
+        textures.add(std::move(texture), uint64_t(info.st_dev), uint64_t(info.st_ino));
   }
 }
 

@@ -18,12 +18,15 @@ struct MtlMaterial {
 
 // The textures the MTLs of one OBJ name: each image under each wrap mode
 // once, however many maps name it (a texture is read whole, and an MTL of a
-// million maps of one image must not read it a million times).
+// million maps of one image must not read it a million times), however it
+// is spelled (t.png, ./t.png, a symlink to it: the same file, its device and
+// inode).
 struct MtlTextures {
   std::vector<TextureRef> list;
-  std::map<std::tuple<std::string, WrapMode, WrapMode>, int32_t> index;
-  // The index of `texture` in `list`, added if it is new.
-  int32_t add(TextureRef texture);
+  std::map<std::tuple<uint64_t, uint64_t, WrapMode, WrapMode>, int32_t> index;
+  // The index of `texture` (the file of device `device`, inode `inode`) in
+  // `list`, added if it is new.
+  int32_t add(TextureRef texture, uint64_t device, uint64_t inode);
 };
 
 // Reads the MTL at `path` into

@@ -167,8 +167,11 @@ class ObjParser final : public IndexedMeshParser {
              ": not a regular file; its materials are uncoloured");
         continue;
       }
-      if (librariesRead_.insert(library).second)
+      // Once per file however it is spelled (a.mtl, ./a.mtl, a symlink): each read is whole.
+      if (libraryFiles_.insert({uint64_t(info.st_dev), uint64_t(info.st_ino)}).second) {
+        librariesRead_.insert(library);
         readMtl(library, materials_, textures_, sideFilesUnder_);
+      }
     }
     material_ = nullptr;  // a library read again may have moved its materials
     if (auto found = materials_.find(materialName_); found != materials_.end())
@@ -200,6 +203,7 @@ class ObjParser final : public IndexedMeshParser {
   std::map<std::string, MtlMaterial> materials_;
   MtlTextures textures_;
   std::set<std::string> librariesRead_;  // each once: an OBJ may name one a million times
+  std::set<std::pair<uint64_t, uint64_t>> libraryFiles_;  // their devices and inodes
   std::string materialName_;
   const MtlMaterial* material_ = nullptr;  // of the latest usemtl
   uint64_t unknownMaterials_ = 0;
