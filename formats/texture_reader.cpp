@@ -22,7 +22,8 @@ int fail(char* error, size_t errorSize, const std::string& message) {
 
 }  // namespace
 
-extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* image, char* error,
+extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
+                                      SvodagTextureImage* image, char* error,
                                       size_t errorSize) try {
   *image = {};
   auto in = OIIO::ImageInput::open(path);
@@ -36,6 +37,14 @@ extern "C" int svodag_read_texture_v1(const char* path, SvodagTextureImage* imag
                     " texels and " + std::to_string(channels) +
                     " channels is not a texture this reader takes");
   const size_t texels = size_t(spec.width) * size_t(spec.height);
+  if (svodag::textureBytes(spec.width, spec.height) > maxBytes) {
+    fail(error, errorSize,
+         "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
+             " texels takes " +
+             std::to_string((svodag::textureBytes(spec.width, spec.height) + (1u << 19)) >> 20) +
+             " MiB with its pyramid");
+    return 2;
+  }
   std::vector<float> all(texels * size_t(channels));
   if (!in->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, all.data()))
     return fail(error, errorSize, in->geterror());

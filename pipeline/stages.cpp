@@ -147,21 +147,13 @@ std::vector<TextureRef> readTextureList(const WorkLayout& work) {
 
 // The textures for the tiles, within their share of --memory.
 std::vector<Texture> loadTextures(const BuildContext& c) {
-  std::vector<Texture> textures = readTextures(
+  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
+  return readTextures(
       readTextureList(c.work),
       c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader,
-      c.options.sideFilesUnder);
-  uint64_t bytes = 0;
-  for (const Texture& t : textures) bytes += t.bytes();
-  if (bytes > c.memory.textures) {
-    auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
-    throw Error(ErrorKind::Usage, c.sceneName + ": its textures (" +
-                                      std::to_string(textures.size()) + ") take " + mib(bytes) +
-                                      " with their pyramids, more than their " +
-                                      mib(c.memory.textures) + " of the " + mib(c.memory.total) +
-                                      " --memory: give more --memory, or --no-colour");
-  }
-  return textures;
+      c.options.sideFilesUnder,
+      {c.memory.textures, "their " + mib(c.memory.textures) + " of the " + mib(c.memory.total) +
+                              " --memory: give more --memory, or --no-colour"});
 }
 
 }  // namespace

@@ -112,7 +112,7 @@ std::string defaultTextureReaderPath() {
 namespace {
 
 struct ReaderModule {
-  decltype(&svodag_read_texture_v1) read = nullptr;
+  decltype(&svodag_read_texture_v2) read = nullptr;
   decltype(&svodag_free_texture_v1) free = nullptr;
 };
 
@@ -126,7 +126,7 @@ ReaderModule loadReader(const std::string& path) {
                                       std::string(::dlerror()) +
                                       "); `ninja -C build svodag` builds it beside svodag");
   ReaderModule m;
-  m.read = reinterpret_cast<decltype(m.read)>(::dlsym(handle, "svodag_read_texture_v1"));
+  m.read = reinterpret_cast<decltype(m.read)>(::dlsym(handle, "svodag_read_texture_v2"));
   m.free = reinterpret_cast<decltype(m.free)>(::dlsym(handle, "svodag_free_texture_v1"));
   if (!m.read || !m.free)
     throw Error(ErrorKind::Usage, path + ": not a svodag texture reader (a function is missing)");
@@ -136,23 +136,33 @@ ReaderModule loadReader(const std::string& path) {
 }  // namespace
 
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
-                                  const std::string& readerPath,
-                                  const std::string& sideFilesUnder) {
+                                  const std::string& readerPath, const std::string& sideFilesUnder,
+                                  const TextureBudget& budget) {
+  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
   std::vector<Texture> textures;
   const bool needsReader =
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
   const ReaderModule reader = needsReader ? loadReader(readerPath) : ReaderModule{};
+  uint64_t used = 0;  // Texture::bytes() of those read
   for (const TextureRef& ref : refs) {
     if (ref.decoded) {
       textures.emplace_back(ref.width, ref.height, *ref.decoded, ref.wrapU, ref.wrapV);
+      used += textures.back().bytes();
       continue;
     }
     SvodagTextureImage image{};
     char error[512] = {};
     const int fd = openSideFile(ref.path, sideFilesUnder, ref.place + ": texture");
     const std::string opened = "/proc/self/fd/" + std::to_string(fd);
-    const int failed = reader.read(opened.c_str(), &image, error, sizeof error);
+    // What is left of the budget, checked from the file's header before its texels are decoded.
+    const uint64_t left = budget.bytes - std::min(used, budget.bytes);
+    const int failed = reader.read(opened.c_str(), left, &image, error, sizeof error);
     ::close(fd);
+    if (failed == 2)
+      throw Error(ErrorKind::Usage,
+                  ref.place + ": texture " + ref.path + ": " + error +
+                      (used ? ", after " + mib(used) + " of textures before it" : "") +
+                      ", more than " + (budget.words.empty() ? mib(budget.bytes) : budget.words));
     if (failed != 0)
       throw Error(ErrorKind::Input, ref.place + ": texture " + ref.path + ": " + error);
     std::vector<float> rgb(image.rgb, image.rgb + size_t(image.width) * size_t(image.height) * 3);
@@ -160,6 +170,7 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
     if (image.encodedSrgb)
       for (float& c : rgb) c = srgbToLinear(c);
     textures.emplace_back(image.width, image.height, std::move(rgb), ref.wrapU, ref.wrapV);
+    used += textures.back().bytes();
   }
   return textures;
 }

@@ -45,9 +45,17 @@ std::string defaultTextureReaderPath();
 // cannot be loaded from `readerPath`). Each file is opened by
 // openSideFile (confined under `sideFilesUnder` unless it is empty) and read
 // through that descriptor: the scan's check of a texture does not hold for
-// the tiles, which read it later.
+// the tiles, which read it later. Their Texture::bytes() stay within
+// budget.bytes: an image that would pass it is refused (Error Usage, naming
+// it, its size and budget.words, "their 16 MiB of the 64 MiB --memory ...")
+// from its header, before it is decoded.
+struct TextureBudget {
+  uint64_t bytes = UINT64_MAX;
+  std::string words;  // what the bytes are, for the refusal ("" : "N MiB")
+};
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath = defaultTextureReaderPath(),
-                                  const std::string& sideFilesUnder = "");
+                                  const std::string& sideFilesUnder = "",
+                                  const TextureBudget& budget = {});
 
 }  // namespace svodag

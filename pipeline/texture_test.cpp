@@ -6,6 +6,8 @@
 #include <OpenImageIO/imageio.h>
 #include <cmath>
 #include <filesystem>
+#include <string>
+#include <vector>
 
 #include "core/error.h"
 #include "pipeline/texture.h"
@@ -34,6 +36,44 @@ TEST(TextureAttack, ANaNOrInfiniteTexelIsAnErrorNamingIt) {
                 "m.mtl:4: texture " + exr + ": texel (0, 1) is NaN or infinite");
     }
   }
+  std::filesystem::remove_all(dir);
+}
+
+// A few bytes of PNG can declare a huge picture: textures are held to the
+// memory given (--memory's share) from each image's header, before a texel
+// is decoded (they were decoded whole, 1.7 GB for a 216 KB PNG under
+// --memory 128M, and refused after).
+TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / ("svodag-texmem-" + std::to_string(::getpid())))
+          .string();
+  std::filesystem::create_directories(dir);
+  const std::string png = dir + "/t.png";
+  std::vector<uint8_t> texels(64 * 32 * 3, 200);
+  auto out = OIIO::ImageOutput::create(png);
+  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(64, 32, 3, OIIO::TypeDesc::UINT8)) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  const uint64_t one = textureBytes(64, 32);
+  EXPECT_EQ(one, (64 * 32 + 32 * 16 + 16 * 8 + 8 * 4 + 4 * 2 + 2 * 1 + 1 * 1) * 12u);
+  const TextureRef a{png, "m.mtl:2"}, b{png, "m.mtl:5"};
+  const std::vector<Texture> fits = readTextures({a}, SVODAG_TEXTURE_READER, "", {one, ""});
+  ASSERT_EQ(fits.size(), 1u);
+  EXPECT_EQ(fits[0].bytes(), one);
+  // The one image past the budget; the second of two past what the first left.
+  auto refusal = [&](const std::vector<TextureRef>& refs, uint64_t bytes) -> std::string {
+    try {
+      readTextures(refs, SVODAG_TEXTURE_READER, "", {bytes, "the share"});
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Usage);
+      return e.what();
+    }
+    return "no error";
+  };
+  const std::string words =
+      ": texture " + png + ": an image of 64 x 32 texels takes 0 MiB with its pyramid";
+  EXPECT_EQ(refusal({a}, one - 1), "m.mtl:2" + words + ", more than the share");
+  EXPECT_EQ(refusal({a, b}, 2 * one - 1),
+            "m.mtl:5" + words + ", after 0 MiB of textures before it, more than the share");
   std::filesystem::remove_all(dir);
 }
 

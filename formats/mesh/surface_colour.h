@@ -29,6 +29,17 @@ inline bool isTextureSize(int64_t width, int64_t height) {
   return width > 0 && height > 0 && width <= kMaxTextureSide && height <= kMaxTextureSide &&
          width * height <= kMaxTextureTexels;
 }
+// The bytes a texture of width x height texels takes with its pyramid
+// (pipeline's Texture::bytes()): 3 floats a texel, each level half the one
+// below (at least 1) down to 1 x 1; known from an image's header.
+inline uint64_t textureBytes(int64_t width, int64_t height) {
+  uint64_t texels = 0;
+  for (;;) {
+    texels += uint64_t(width) * uint64_t(height);
+    if (width <= 1 && height <= 1) return texels * 3 * sizeof(float);
+    width = width > 1 ? width / 2 : 1, height = height > 1 ? height / 2 : 1;
+  }
+}
 
 // How texture coordinates outside [0, 1] are taken (MTL's -clamp, glTF's samplers).
 enum class WrapMode : uint8_t { Repeat, Clamp, Mirror };
