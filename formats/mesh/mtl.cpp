@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 
 #include "core/error.h"
 #include "formats/mesh/mapped_file.h"
@@ -29,16 +30,26 @@ int optionArity(std::string_view option) {
 
 }  // namespace
 
-int32_t MtlTextures::add(TextureRef texture) {
+int32_t MtlTextures::add(TextureRef texture, uint64_t device, uint64_t inode) {
   const auto [at, added] =
-      index.try_emplace({texture.path, texture.wrapU, texture.wrapV}, int32_t(list.size()));
+      index.try_emplace({device, inode, texture.wrapU, texture.wrapV}, int32_t(list.size()));
   if (added) list.push_back(std::move(texture));
   return at->second;
 }
 
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
              MtlTextures& textures, const std::string& sideFilesUnder) {
-  MappedFile file(MeshSource{path, std::nullopt});
+  // Checked as it is opened (side_files.h): a symlink swapped in since the OBJ's check is seen.
+  const int fd = openSideFile(path, sideFilesUnder, path);
+  std::optional<MappedFile> mapped;
+  try {
+    mapped.emplace(MeshSource{path, std::nullopt, fd});
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  ::close(fd);  // the mapping keeps the file
+  const MappedFile& file = *mapped;
   text::LineReader lines(path, text::textStart(path, file.begin(), file.end()), file.end(),
                          /*joinContinuations=*/true);
   const std::string folder = std::filesystem::path(path).parent_path().string();
@@ -108,7 +119,8 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     if (::stat(texture.path.c_str(), &info) != 0 || !S_ISREG(info.st_mode))
       throwInputError(where + ": texture " + texture.path + ": not a regular file" +
                       (S_ISFIFO(info.st_mode) ? " (a FIFO)" : ""));
-    current->texture = textures.add(std::move(texture));
+    current->texture =
+        textures.add(std::move(texture), uint64_t(info.st_dev), uint64_t(info.st_ino));
   }
 }
 
