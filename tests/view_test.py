@@ -20,12 +20,13 @@
 #     by the same measure, and with colours off (?colours=0, and the
 #     Colours button) render's with "colours": false;
 #   - with a compact DAG of the same voxels: the page's picture is the
-#     plain DAG's, pixel for pixel;
+#     plain DAG's, pixel for pixel; so is a compact coloured DAG's in colour;
 #   - hostile bytes of the coloured and compact DAGs (a count, a block
 #     header, a reference to no node of the level below) stop the page
 #     with the fault named.
 #   tests/view_test.py BASE_URL SVODAG DAG_FILE DAG_ID WORK_DIR [COLOUR_FILE COLOUR_ID COMPACT_FILE COMPACT_ID
-#     [BOUNDED_FILE BOUNDED_ID]] (BOUNDED: a coloured DAG of bounded error, compared in colour too)
+#     [BOUNDED_FILE BOUNDED_ID [COLOUR_COMPACT_ID]]] (BOUNDED: a coloured DAG of bounded error, compared in colour too;
+#     COLOUR_COMPACT_ID: COLOUR_FILE converted to the compact encoding)
 import ctypes
 import ctypes.util
 import http.client
@@ -49,7 +50,7 @@ from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.keys import Keys
 
 base, svodag, dag_file, dag_id, work = sys.argv[1:6]
-colour_file, colour_id, compact_file, compact_id, bounded_file, bounded_id = (sys.argv[6:12] + [None] * 6)[:6]
+colour_file, colour_id, compact_file, compact_id, bounded_file, bounded_id, colour_compact_id = (sys.argv[6:13] + [None] * 7)[:7]
 upstream = urllib.parse.urlparse(base)
 kSize = 256
 kFirstPictureShare = 0.05
@@ -517,6 +518,7 @@ try:
     if colour_id:
         # The coloured DAG: the page's picture is render's, in colour and without.
         cmeta, cstart, cpu_colour = in_colour(colour_file, colour_id)
+        page_colour = canvas()
         ch = cmeta["header"]
         cpu_grey = cpu_picture(cstart, "grey", colour_file, {"colours": False})
         if float((np.abs(cpu_colour - cpu_grey).max(axis=2) > kShadeTolerance).mean()) < 0.05:
@@ -544,6 +546,15 @@ try:
             ("a colour block header's widths changed", garbled_bytes(colour_id, block_at, bytes([colour_bytes[block_at] | 0xcc])), "",
              f"colour level {depth}: block 0: channel"),
         ], colour_id, 100)
+
+    if colour_id and colour_compact_id:
+        # The compact coloured head: the plain coloured head's picture, pixel for pixel.
+        view(colour_compact_id, cstart)
+        shown = state()
+        differ = int((canvas() != page_colour).any(axis=2).sum())
+        print(f"view_test: {colour_compact_id} (compact, in colour): {differ} pixels differ from the plain coloured DAG's picture")
+        if differ or not shown["frames"][-1].get("colours"):
+            fail(f"the compact coloured DAG's picture differs from the plain one's in {differ} pixels: {json.dumps(shown)[:300]}")
 
     if compact_id:
         # The compact DAG of the bunny's voxels: the plain DAG's picture, pixel for pixel.
@@ -576,8 +587,7 @@ try:
             ("a compact reference to no node", garbled_bytes(compact_id, o + 10, value.to_bytes(8, "little")), "",
              "level 1 of the DAG: node at byte 0 refers to byte"),
             ("a compact node's empty header", garbled_bytes(compact_id, o + 8, b"\0\0"), "", "level 1 of the DAG: node at byte 0 is empty"),
-        ] + ([("compact levels with colour (not read yet)", hostile_meta(lambda m: m.update(attributes=cmeta["attributes"]), compact_id), "",
-               "this DAG has compact levels with colour, which this viewer does not read yet")] if colour_id else []), compact_id, 200)
+        ], compact_id, 200)
         Hostile.alter = None
     unexpected = [m["message"] for m in driver.get_log("browser") if "svodag viewer: " not in m["message"]]
     if unexpected:

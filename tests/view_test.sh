@@ -2,7 +2,7 @@
 # The browser viewer of svodag-serve (service/viewer.h, service/web):
 # its routes, headers and file rules with curl, then the page itself in
 # headless Chromium (tests/view_test.py), on the bunny, the coloured head
-# scan and a compact bunny; the page's decoding in Node first
+# scan (plain and compact) and a compact bunny; the page's decoding in Node first
 # (tests/web_test.mjs). Skipped (77) without Debian's chromium,
 # chromium-driver, python3-selenium and nodejs (deploy/install-deps.sh).
 #   tests/view_test.sh SVODAG SVODAG_SERVE MESH
@@ -26,6 +26,8 @@ mkdir -p "$work/root"
   >/dev/null 2>&1 || fail "cannot build the head"
 "$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head-bounded.svdag" --depth 8 --threads 2 \
   --colour-error 6 >/dev/null 2>&1 || fail "cannot build the head with bounded colour error"
+"$svodag" convert "$work/root/head.svdag" -o "$work/root/head-compact.svdag" --encoding compact >/dev/null 2>&1 ||
+  fail "cannot convert the head to the compact encoding"
 for group in 8 48; do
   "$svodag" build "$mesh" -o "$work/root/bunny-compact$group.svdag" --depth 9 --threads 2 --encoding compact --symmetry $group \
     >/dev/null 2>&1 || fail "cannot build the compact bunny"
@@ -38,7 +40,7 @@ cp "$work/root/bunny.svdag" "$work/root/a\"b'c.svdag"
 # The viewer's files from beside the binary (the build tree's share/svodag/web).
 start_server --root "$work/root"
 expect 200 GET /v1/dags
-[ "$(grep -o '"id":' "$work/body" | wc -l)" = 5 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
+[ "$(grep -o '"id":' "$work/body" | wc -l)" = 6 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
 # Every answer, errors included, says nosniff and has a policy, once each.
 for request in "GET /" "GET /view/bunny" "GET /web/view.js" "HEAD /web/view.js -I" "GET /web/nothing.js" "GET /view/nothing" \
   "GET /view/.hidden" "POST /view/bunny" "DELETE /web/view.js" "GET /v1/dags/nothing/meta"; do
@@ -97,9 +99,9 @@ for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.t
 done
 expect 200 GET /web/view.js
 
-/usr/bin/node "$here/web_test.mjs" "$base" "$work/root" bunny head bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
+/usr/bin/node "$here/web_test.mjs" "$base" "$work/root" bunny head head-compact bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
 /usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
-  "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 "$work/root/head-bounded.svdag" head-bounded ||
+  "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 "$work/root/head-bounded.svdag" head-bounded head-compact ||
   fail "the page (above)"
 stop_server
 echo "view_test: ok"

@@ -15,7 +15,11 @@
 //     without end), from a server of its own, each stop with our message;
 //   - a DAG rewritten in place between its /meta and a range, in ROOT;
 //   - a compact DAG of exponentially many paths expands to few words.
-//   node tests/web_test.mjs BASE_URL ROOT PLAIN_ID COLOUR_ID COMPACT_ID...  (ROOT: the server's --root)
+//   - the coloured file converted to compact: each expanded node's counts
+//     are those of the plain file's node at its place, and a changed count
+//     is refused;
+//   node tests/web_test.mjs BASE_URL ROOT PLAIN_ID COLOUR_ID COLOUR_COMPACT_ID COMPACT_ID...
+//     (ROOT: the server's --root; COLOUR_COMPACT_ID: COLOUR_ID in the compact encoding)
 import { planOf } from '../service/web/svdag.js';
 import { LevelDecoder } from '../service/web/decode.js';
 import { fetchRange, fetchText } from '../service/web/stream.js';
@@ -23,7 +27,7 @@ import { xxh3Hex, xxh3HexPausing } from '../service/web/xxh3.js';
 import fs from 'node:fs';
 import http from 'node:http';
 
-const [base, root, plainId, colourId, ...compactIds] = process.argv.slice(2);
+const [base, root, plainId, colourId, colourCompactId, ...compactIds] = process.argv.slice(2);
 
 function fail(message) {
   console.error(`web_test: FAIL: ${message}`);
@@ -134,6 +138,44 @@ const countStream = (l) => 8 + Math.ceil((plan.depth - l - 1) / 8) * 8;
 const flip = (l0, section, byte, mask) => (l, range, g) => {
   if (l === l0) range[at(g, section) + byte] ^= mask;
 };
+
+// Each interior node's decoded counts (levels 1 .. depth-3), depth first in
+// octant order: "level key counts" each, so files of other node orders compare.
+function countsByPlace(depth, levels, decoder) {
+  const out = [];
+  const nodeOf = levels.map((words, l) => {
+    const index = new Map();
+    if (l < depth - 2) for (let i = 0; i < words.length; i += 1 + popcount8(words[i])) index.set(i, index.size);
+    return index;
+  });
+  const visit = (l, at, key) => {
+    const n = depth - l - 1;
+    if (l >= 1) out.push(`${l} ${key} ${decoder.placed[l].counts.subarray(nodeOf[l].get(at) * n, nodeOf[l].get(at) * n + n).join(',')}`);
+    if (l + 1 >= depth - 2) return;
+    const mask = levels[l][at] & 0xff;
+    for (let o = 0, slot = 0; o < 8; ++o) if ((mask >> o) & 1) visit(l + 1, levels[l][at + 1 + slot++], key * 8 + o);
+  };
+  visit(0, 0, 0);
+  return out;
+}
+const popcount8 = (x) => [...Array(8).keys()].filter((b) => (x >> b) & 1).length;
+
+{
+  const compact = await load(colourCompactId);
+  const got = await decode(compact.meta, compact.bytes);
+  if (!got.plan.compact) fail(`${colourCompactId} is not compact`);
+  const plainColoured = await decode(coloured.meta, coloured.bytes);
+  const want = countsByPlace(plan.depth, plainColoured.levels, plainColoured.decoder);
+  const counts = countsByPlace(got.plan.depth, got.levels, got.decoder);
+  const same = counts.length === want.length && counts.every((c, i) => c === want[i]);
+  console.log(`web_test: ${colourCompactId}: ${counts.length} expanded nodes' counts, ${same ? 'each' : 'not each'} the plain file's`);
+  if (!same) fail(`${colourCompactId}: the expanded nodes' counts are not the plain file's`);
+  const cellsOk = got.decoder.colours.cells.every((c, k) => c === cells[k]);
+  if (!cellsOk) fail(`${colourCompactId}: colours of ${got.decoder.colours.cells.join(', ')} cells per level, the plain file's ${cells.join(', ')}`);
+  // A count of stored node 0 of level 1 (the first bit of its stream) changed.
+  const kc = got.plan.colour.counts[1];
+  await expectFault('a compact count changed', compact.meta, compact.bytes, flip(1, kc, countStream(1), 1), 'colour counts of level 1: node 0: count of level 3 cells');
+}
 const depth = plan.depth;
 await expectFault('a count changed', coloured.meta, coloured.bytes, flip(2, colour.counts[2], countStream(2), 1), 'colour counts of level 1: node 1: count of level 4 cells is 15');
 await expectFault('a count width changed', coloured.meta, coloured.bytes, flip(3, colour.counts[3], 8, 0x20), 'colour counts of level 3');

@@ -61,6 +61,7 @@ export class ColourStream {
     this.nodeAt = null;        // the last level's node index of each word offset (interior)
     this.counts = null;        // the last interior level's counts, decoded (Uint32Array, n per node)
     this.lastWords = null;
+    this.storedOf = null;      // of a compact last level: each plain node's stored node (its count record)
   }
 
   // The directory entry (72 bytes with its two count words), as parse checks it.
@@ -83,7 +84,10 @@ export class ColourStream {
   // sections: {counts (bytes or null), data: [[k, bytes, items], ...]}.
   // Checks them against the levels before and returns the words for the
   // GPU: {starts, counts, data: [[k, words, blockLog2, streamWord]]}.
-  addLevel(l, words, sections) {
+  // stored (a compact level expanded, compact.js): {of: each plain node's
+  // stored node, count: the stored nodes}; the count section holds one
+  // record per stored node, which each of its plain nodes takes.
+  addLevel(l, words, sections, stored = null) {
     const depth = this.depth, brick = depth - 2;
     const out = { starts: null, counts: null, data: [] };
     // The instances of each node of this level in the octree, from those of
@@ -130,9 +134,10 @@ export class ColourStream {
     }
     // This level's counts, then those of the level above, which this level gives.
     let own = null;
-    if (l >= 1 && l <= depth - 3) own = out.counts = this.decodeCounts(l, sections.counts, nodes);
+    if (l >= 1 && l <= depth - 3) own = out.counts = stored ? this.expandCounts(l, sections.counts, stored) : this.decodeCounts(l, sections.counts, nodes);
     if (l >= 2) this.checkCountsAbove(l, words, own);
     this.counts = own;
+    this.storedOf = stored && stored.of;
     for (const [k, bytes, items] of sections.data) out.data.push([k, ...this.checkData(k, bytes, items)]);
     this.lastWords = words;
     this.multiplicity = this.nextMultiplicity;
@@ -193,6 +198,23 @@ export class ColourStream {
     return counts;
   }
 
+  // A compact level's counts (one record per stored node) given to each of
+  // its plain nodes. Every stored node must be one (format.md section 14:
+  // each is referenced), so that every record is checked against the levels.
+  expandCounts(l, bytes, stored) {
+    const n = this.depth - l - 1;
+    const counts = this.decodeCounts(l, bytes, stored.count);
+    const reached = new Uint8Array(stored.count);
+    const out = new Uint32Array(stored.of.length * n);
+    stored.of.forEach((node, i) => {
+      reached[node] = 1;
+      out.set(counts.subarray(node * n, node * n + n), i * n);
+    });
+    const unreached = reached.indexOf(0);
+    if (unreached >= 0) throw new Error(`colour counts of level ${l}: node ${unreached} is reached from no node of the level above`);
+    return out;
+  }
+
   // The counts of level l-1 (this.counts) against level l's nodes (words;
   // own: their counts): of level l+1 the popcounts of the children's masks
   // (bricks: their occupied octants, and of level depth their voxels), of
@@ -218,7 +240,7 @@ export class ColourStream {
       }
       for (let f = 0; f < n; ++f)
         if (sums[f] !== counts[node * n + f])
-          throw new Error(`colour counts of level ${above}: node ${node}: count of level ${above + 2 + f} cells is ${counts[node * n + f]}, the levels hold ${sums[f]}`);
+          throw new Error(`colour counts of level ${above}: node ${this.storedOf ? this.storedOf[node] : node}: count of level ${above + 2 + f} cells is ${counts[node * n + f]}, the levels hold ${sums[f]}`);
       i += 1 + m;
     }
   }

@@ -73,7 +73,8 @@ export class CompactExpander {
   }
 
   // Level l's compact bytes; returns the plain words of level l (their
-  // references filled in when level l+1 comes) and whether the words of
+  // references filled in when level l+1 comes), each plain node's stored
+  // node ({of, count}) and whether the words of
   // level l-1, which this call completes, changed (to go to the GPU again);
   // or {words: null} when the expansion would pass maxWords or the 2^24
   // nodes a level may expand to here (a JavaScript Map's most entries).
@@ -163,7 +164,9 @@ export class CompactExpander {
     }
     this.above = { nodes: level.nodes, instances, words, starts: level.starts };
     this.words += words.length;
-    return { words, abovePatched: l > 0 };
+    // Each plain node's stored node (its colour counts, which no transform changes).
+    const stored = { of: Uint32Array.from(instances, ([n]) => n), count: leaves ? level.count : level.nodes.length };
+    return { words, abovePatched: l > 0, stored };
   }
 
   // An interior level's prefix and nodes: {nodes: [{at, refs, byOctant}], nodeAt: byte -> node, rootTransform}.

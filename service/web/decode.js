@@ -30,11 +30,12 @@ export class LevelDecoder {
   async add(l, bytes) {
     const plan = this.plan, g = plan.groups[l];
     const part = (s) => bytes.subarray(s.offset - g.offset, s.offset - g.offset + s.bytes);
-    let words, above = null;
+    let words, above = null, stored = null;
     if (this.expander) {
       const expanded = this.expander.addLevel(l, part(plan.levels[l]));
       if (!expanded.words) return { parts: null, words: null, above: null };
       words = expanded.words;
+      stored = expanded.stored;
       if (expanded.abovePatched) above = this.placed[l - 1];
     } else {
       const level = part(plan.levels[l]);
@@ -49,7 +50,7 @@ export class LevelDecoder {
       const got = this.colours.addLevel(l, words, {
         counts: l >= 1 && l <= depth - 3 ? part(c.counts[l]) : null,
         data: ks.map((k) => [k, part(c.data[k]), c.data[k].items]),
-      });
+      }, stored);
       parts.starts = got.starts;
       parts.counts = got.counts;
       parts.data = got.data.map(([k, w, blockLog2, streamWord]) => [k, w, blockLog2, streamWord, this.colours.cells[k]]);

@@ -37,9 +37,6 @@ export function planOf(meta) {
     const unit = compact ? (kind === kinds[1] ? 8 : 1) : kind === kinds[1] ? 8 : 4;
     if (!(s.bytes > 0) || s.bytes % unit !== 0) throw new Error(`level ${i}: ${s.bytes} bytes`);
   });
-  // Before its sections are read: the file format has no compact colour file yet.
-  if (compact && Array.isArray(meta.attributes) && meta.attributes.some((a) => typeof a === 'object' && a !== null && a.name === 'colour'))
-    throw new Error('this DAG has compact levels with colour, which this viewer does not read yet: convert it to the plain encoding to view it');
   const colour = colourOf(meta, depth);
   // Every section where the file has room for it, in order, none overlapping:
   // a /meta that says otherwise would have the page read other bytes as a level.
