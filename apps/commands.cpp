@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <climits>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -62,6 +63,25 @@ void addVdbCommands(CLI::App& app, VdbCommands& c) {
       ->check(CLI::Range(0, 255));
 }
 
+namespace {
+
+// A number in [lo, hi]; CLI::Range lets NaN through (no comparison with it
+// fails), which rendered a picture of nothing and exited 0.
+CLI::Validator finiteIn(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](const std::string& text) -> std::string {
+        double value = 0;
+        if (!CLI::detail::lexical_cast(text, value) || !std::isfinite(value) || value < lo ||
+            value > hi)
+          return "a number in " + CLI::detail::to_string(lo) + " .. " + CLI::detail::to_string(hi) +
+                 " expected, not " + text;
+        return "";
+      },
+      "NUMBER in " + CLI::detail::to_string(lo) + " .. " + CLI::detail::to_string(hi));
+}
+
+}  // namespace
+
 void addRenderCommand(CLI::App& app, RenderCommand& c) {
   c.command = app.add_subcommand("render",
                                  "a picture of a .svdag file (framed to fit) or of a scene file "
@@ -75,13 +95,19 @@ void addRenderCommand(CLI::App& app, RenderCommand& c) {
       ->required();
   c.width = c.command->add_option("--width", c.defaults.width, "pixels (default 1024)");
   c.height = c.command->add_option("--height", c.defaults.height, "pixels (default 1024)");
-  c.azimuth = c.command->add_option("--azimuth", c.defaults.camera.azimuthDegrees,
-                                    "camera azimuth in degrees around +y (default 35)");
-  c.elevation = c.command->add_option("--elevation", c.defaults.camera.elevationDegrees,
-                                      "camera elevation in degrees (default 20)");
-  c.lod = c.command->add_option("--lod", c.defaults.lodPixels,
-                                "stop primary rays at cubes no wider than this many pixels "
-                                "(default 0: every ray to its voxel)");
+  c.azimuth = c.command
+                  ->add_option("--azimuth", c.defaults.camera.azimuthDegrees,
+                               "camera azimuth in degrees around +y (default 35)")
+                  ->check(finiteIn(-3600, 3600));
+  c.elevation = c.command
+                    ->add_option("--elevation", c.defaults.camera.elevationDegrees,
+                                 "camera elevation in degrees (default 20)")
+                    ->check(finiteIn(-90, 90));
+  c.lod = c.command
+              ->add_option("--lod", c.defaults.lodPixels,
+                           "stop primary rays at cubes no wider than this many pixels "
+                           "(default 0: every ray to its voxel)")
+              ->check(finiteIn(0, 64));
   c.command->add_option("-t,--threads", c.threads, "threads (default: one per core)");
   c.command
       ->add_option("--layout", c.layout,

@@ -210,4 +210,13 @@ expect 0 "odd.svdag: 12 triangles" build "$odd" -o "$work/odd.svdag" --depth 5
 "$svodag" info "$work/odd.svdag" | grep -q "bad$(printf '\xef\xbf\xbd')name.obj" || fail "the metadata does not name the input with U+FFFD"
 expect 0 "odd2.svdag: 12 triangles" build "$odd" -o "$work/odd2.svdag" --depth 5 --work "$work/odd.work" --progress json
 
+# render's camera and level of detail: finite and in the ranges a scene file
+# has (NaN passed a plain range check and rendered nothing, exit 0).
+"$svodag" build "$work/cube.obj" -o "$work/r.svdag" --depth 5 2>/dev/null
+for bad in "--lod nan" "--lod -1" "--lod inf" "--azimuth nan" "--azimuth 1e9" "--elevation inf" "--elevation 91"; do
+  # shellcheck disable=SC2086  # the option and its value
+  expect 2 "^${bad%% *}: a number in .* expected, not ${bad#* }" render "$work/r.svdag" -o "$work/r.png" $bad
+done
+[ ! -e "$work/r.png" ] || fail "a refused render wrote its picture"
+
 echo "cli_attack_test: ok"
