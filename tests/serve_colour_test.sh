@@ -66,10 +66,14 @@ refused() {
   grep -qF -- "$4" "$work/body" || fail "$(basename "$3"): the answer does not say '$4': $(cat "$work/body")"
   uploads_empty "$(basename "$3")"
 }
+# accepted QUERY FILE: the upload is answered 202; its job's id in $job
+accepted() {
+  upload "$1" "$2"
+  [ "$status" = 202 ] || fail "$1 of $(basename "$2"): not accepted: $(cat "$work/body")"
+}
 # fails QUERY FILE WORDS: accepted, and the job fails naming WORDS; its upload goes
 fails() {
-  upload "$1" "$2"
-  [ "$status" = 202 ] || fail "$(basename "$2"): not accepted: $(cat "$work/body")"
+  accepted "$1" "$2"
   wait_for "$job" failed
   grep -qF -- "$3" "$work/body" || fail "$(basename "$2"): the error does not say '$3': $(cat "$work/body")"
   uploads_empty "$(basename "$2")"
@@ -148,24 +152,17 @@ PY
 serve_here
 
 # --- coloured uploads: the bytes of svodag build ------------------------------
-upload "format=zip&depth=6" "$work/head.zip"
-[ "$status" = 202 ] || fail "zip: $(cat "$work/body")"
+accepted "format=zip&depth=6" "$work/head.zip"
 zip_job=$job
-upload "format=tar&depth=6" "$work/head.tar"
-[ "$status" = 202 ] || fail "tar: $(cat "$work/body")"
+accepted "format=tar&depth=6" "$work/head.tar"
 tar_job=$job
-upload "format=zip&depth=6&colour=false" "$work/head.zip"
-[ "$status" = 202 ] || fail "colour=false: $(cat "$work/body")"
+accepted "format=zip&depth=6&colour=false" "$work/head.zip"
 plain_job=$job
-upload "format=zip&depth=6&colour_error=8&mesh=LeePerrySmith.obj" "$work/head.zip"
-[ "$status" = 202 ] ||
-  fail "colour_error=8: $(cat "$work/body")"
+accepted "format=zip&depth=6&colour_error=8&mesh=LeePerrySmith.obj" "$work/head.zip"
 e8_job=$job
-upload "format=glb&depth=6" "$work/ref/upload.glb"
-[ "$status" = 202 ] || fail "glb: $(cat "$work/body")"
+accepted "format=glb&depth=6" "$work/ref/upload.glb"
 glb_job=$job
-upload "format=zip&depth=6" "$work/avocado.zip"
-[ "$status" = 202 ] || fail "avocado.zip: $(cat "$work/body")"
+accepted "format=zip&depth=6" "$work/avocado.zip"
 avocado_job=$job
 for j in "$zip_job" "$tar_job" "$plain_job" "$e8_job" "$glb_job" "$avocado_job"; do wait_for "$j" done; done
 same_dag "$avocado_job" "$work/avocado.svdag"
@@ -215,8 +212,7 @@ refused 400 "format=zip&mesh=../a.obj" "$work/two.zip" 'archive member \"../a.ob
 refused 400 "format=zip" "$work/head.tar" "the upload is not a zip archive"
 refused 400 "format=tar" "$work/map-symlink.tar" 'archive member \"link.jpg\": a symlink'
 # Several meshes with mesh=NAME: that one is built.
-upload "format=zip&depth=5&mesh=b/c.obj" "$work/two.zip"
-[ "$status" = 202 ] || fail "mesh=b/c.obj: $(cat "$work/body")"
+accepted "format=zip&depth=5&mesh=b/c.obj" "$work/two.zip"
 wait_for "$job" done
 uploads_empty "two.zip"
 
