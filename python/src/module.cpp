@@ -10,10 +10,12 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <mutex>
 #include <thread>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include "cells.h"
@@ -78,8 +80,22 @@ size_t rowCount(const Rows& rows, const char* what) {
   return size_t(rows.shape(0));
 }
 
+// What this process may still allocate: the machine's memory, or less under
+// a ulimit on its address space (then bad_alloc would come first).
 long double machineMemory() {
-  return (long double)sysconf(_SC_PHYS_PAGES) * (long double)sysconf(_SC_PAGESIZE);
+  const long double pageSize = (long double)sysconf(_SC_PAGESIZE);
+  long double memory = (long double)sysconf(_SC_PHYS_PAGES) * pageSize;
+  rlimit limit{};
+  if (getrlimit(RLIMIT_AS, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY) {
+    long double mapped = 0;  // the address space in use, /proc/self/statm's first field
+    if (std::FILE* statm = std::fopen("/proc/self/statm", "r")) {
+      unsigned long long pages = 0;
+      if (std::fscanf(statm, "%llu", &pages) == 1) mapped = (long double)pages * pageSize;
+      std::fclose(statm);
+    }
+    memory = std::min(memory, std::max(0.0L, (long double)limit.rlim_cur - mapped));
+  }
+  return memory;
 }
 
 class NativeDag {
@@ -182,6 +198,15 @@ class NativeDag {
     if (!reader_->hasColour())
       throw Error(ErrorKind::Usage, reader_->name() + ": the file has no colour");
     load(reader_->levelCount());  // the attribute is validated whole (LevelReader::colour)
+    // Refused before allocating: a few bytes of colour can claim 2^30 cells
+    // of one colour, each 3 bytes here.
+    const uint64_t cells = colourAttribute().cellCount(level);
+    const long double memory = machineMemory();
+    if ((long double)cells * sizeof(Srgb8) > memory)
+      throw Error(ErrorKind::Limit, reader_->name() + ": colours: level " + std::to_string(level) +
+                                        " holds " + std::to_string(cells) +
+                                        " cells, more rows of 3 bytes than the memory left (" +
+                                        std::to_string(uint64_t(memory)) + " bytes)");
     auto* rgb = new std::vector<Srgb8>();
     py::capsule owner(rgb, [](void* p) { delete static_cast<std::vector<Srgb8>*>(p); });
     {

@@ -181,3 +181,29 @@ def test_a_level_of_one_colour_is_validated_in_the_time_of_its_bytes(cli, tmp_pa
     dag.load()  # the same checks
     assert dag.colour_error == 0 and dag.voxel_count == 1 << 27
     assert np.array_equal(np.unique(dag.colours(6), axis=0), [[200, 100, 50]])
+
+
+def test_colours_past_the_memory_left_are_refused_before_they_are_listed(tmp_path):
+    """6.6 MB of one colour claim 2^27 cells, 400 MB as rows: under a ulimit
+    of 64 MB more, colours() says so (it raised MemoryError from bad_alloc)."""
+    import subprocess
+    import sys
+
+    path = full_cube_of_one_colour(tmp_path / "one-colour.svdag", 9, (200, 100, 50))
+    script = f"""
+import resource, svodag
+dag = svodag.open({str(path)!r})
+dag.load()
+assert dag.colour_error == 0
+assert len(dag.colours(5)) == 8 ** 5
+pages = int(open("/proc/self/statm").read().split()[0])
+limit = pages * resource.getpagesize() + (64 << 20)
+resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+try:
+    dag.colours(9)
+except svodag.Error as e:
+    print("refused:", e)
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "refused:" in out.stdout and "colours: level 9 holds 134217728 cells" in out.stdout, out.stdout
