@@ -32,48 +32,53 @@ if(NOT SVODAG_CLANGXX)
   return()
 endif()
 
-set(fuzz_sources
-  ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
-  ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
-  ${PROJECT_SOURCE_DIR}/formats/colour_attribute.cpp
-  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.cpp
-  ${PROJECT_SOURCE_DIR}/formats/compact.cpp
-  ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
-  ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
-  ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
-  ${PROJECT_SOURCE_DIR}/core/dag.cpp
-  ${PROJECT_SOURCE_DIR}/core/symmetry.cpp
-  ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
-)
-set(fuzz_headers
-  ${PROJECT_SOURCE_DIR}/formats/svdag.h
-  ${PROJECT_SOURCE_DIR}/formats/svdag_layout.h
-  ${PROJECT_SOURCE_DIR}/formats/colour_attribute.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.h
-  ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.h
-  ${PROJECT_SOURCE_DIR}/formats/compact.h
-  ${PROJECT_SOURCE_DIR}/formats/compact_walk.h
-  ${PROJECT_SOURCE_DIR}/core/symmetry.h
-  ${PROJECT_SOURCE_DIR}/formats/file_io.h
-  ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
-  ${PROJECT_SOURCE_DIR}/core/crash_point.h
-  ${PROJECT_SOURCE_DIR}/core/dag.h
-  ${PROJECT_SOURCE_DIR}/core/error.h
-  ${PROJECT_SOURCE_DIR}/core/morton.h
-  ${PROJECT_SOURCE_DIR}/core/voxel_set.h
-  ${PROJECT_SOURCE_DIR}/core/world.h
-)
+# A fuzzer: each source compiled on its own with the sanitizers (what it
+# includes found by clang's depfile, so no header list goes stale), then
+# linked with LIBS.
+function(svodag_fuzzer target binary)
+  cmake_parse_arguments(PARSE_ARGV 2 FUZZ "" "" "SOURCES;FLAGS;LIBS")
+  set(flags -std=c++20 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all
+            -fno-omit-frame-pointer -I${PROJECT_SOURCE_DIR} -DSVODAG_VERSION="${PROJECT_VERSION}"
+            ${FUZZ_FLAGS})
+  set(objects)
+  foreach(source ${FUZZ_SOURCES})
+    file(RELATIVE_PATH name ${PROJECT_SOURCE_DIR} ${source})
+    string(REPLACE "/" "_" name "${name}")
+    set(object ${CMAKE_CURRENT_BINARY_DIR}/${target}.dir/${name}.o)
+    add_custom_command(
+      OUTPUT ${object}
+      COMMAND ${SVODAG_CLANGXX} ${flags} -MD -MF ${object}.d -c ${source} -o ${object}
+      DEPENDS ${source}
+      DEPFILE ${object}.d
+      COMMENT "Compiling ${name} for ${target} with ${SVODAG_CLANGXX}"
+      VERBATIM)
+    list(APPEND objects ${object})
+  endforeach()
+  add_custom_command(
+    OUTPUT ${binary}
+    COMMAND ${SVODAG_CLANGXX} -fsanitize=fuzzer,address,undefined ${objects} ${FUZZ_LIBS} -o ${binary}
+    DEPENDS ${objects}
+    COMMENT "Linking ${target}"
+    VERBATIM)
+  add_custom_target(${target} ALL DEPENDS ${binary})
+endfunction()
+
+# The .svdag reader and what it calls.
 set(fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_svdag_reader)
-add_custom_command(
-  OUTPUT ${fuzz_binary}
-  COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
-          -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
-          -I${PROJECT_SOURCE_DIR} -DSVODAG_VERSION="${PROJECT_VERSION}"
-          ${fuzz_sources} ${XXHASH_LIBRARY} -o ${fuzz_binary}
-  DEPENDS ${fuzz_sources} ${fuzz_headers}
-  COMMENT "Building the .svdag reader fuzzer with ${SVODAG_CLANGXX}"
-  VERBATIM)
-add_custom_target(svdag_fuzzer ALL DEPENDS ${fuzz_binary})
+svodag_fuzzer(svdag_fuzzer ${fuzz_binary}
+  SOURCES
+    ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_svdag_reader.cpp
+    ${PROJECT_SOURCE_DIR}/formats/svdag.cpp
+    ${PROJECT_SOURCE_DIR}/formats/colour_attribute.cpp
+    ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.cpp
+    ${PROJECT_SOURCE_DIR}/formats/compact.cpp
+    ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+    ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
+    ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
+    ${PROJECT_SOURCE_DIR}/core/dag.cpp
+    ${PROJECT_SOURCE_DIR}/core/symmetry.cpp
+    ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
+  LIBS ${XXHASH_LIBRARY})
 
 add_test(NAME fuzz_svdag_reader
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh ${fuzz_binary} ${SVODAG_SVDAG_CORPUS} ${CMAKE_CURRENT_BINARY_DIR}/fuzz-artifacts)
@@ -85,55 +90,21 @@ set_tests_properties(fuzz_svdag_reader PROPERTIES TIMEOUT 3600 LABELS fuzz)
 # formats. libdraco is linked as Debian builds it (not instrumented); the
 # readers' own code, tinygltf's included, is.
 set(SVODAG_MESH_CORPUS ${PROJECT_SOURCE_DIR}/tests/corpus/mesh)
-set(mesh_fuzz_sources
-  ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mesh_readers.cpp
-  ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
-  ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
-  ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/draco.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/gltf.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/mtl.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/obj.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/off.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/ply.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/stl.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.cpp
-  ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.cpp
-)
-set(mesh_fuzz_headers
-  ${PROJECT_SOURCE_DIR}/core/error.h
-  ${PROJECT_SOURCE_DIR}/formats/file_io.h
-  ${PROJECT_SOURCE_DIR}/formats/file_mapping.h
-  ${PROJECT_SOURCE_DIR}/core/crash_point.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/indexed_mesh.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/mtl.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/surface_colour.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/mapped_file.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/mesh.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/polygon.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/readers.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/side_files.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/text_scan.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/triangle_stream.h
-  ${PROJECT_SOURCE_DIR}/formats/mesh/vertex_store.h
-)
+# Every mesh/ source of svodag_formats, so a reader's new file is fuzzed
+# (and links) without a list here.
+get_target_property(formats_sources svodag_formats SOURCES)
+list(FILTER formats_sources INCLUDE REGEX "^mesh/.*\\.cpp$")
+list(TRANSFORM formats_sources PREPEND ${PROJECT_SOURCE_DIR}/formats/)
 set(mesh_fuzz_binary ${CMAKE_CURRENT_BINARY_DIR}/fuzz_mesh_readers)
-add_custom_command(
-  OUTPUT ${mesh_fuzz_binary}
-  COMMAND ${SVODAG_CLANGXX} -std=c++20 -O1 -g
-          -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
-          -I${PROJECT_SOURCE_DIR} -I/usr/include/stb
-          ${mesh_fuzz_sources} ${XXHASH_LIBRARY} -ldraco ${STB_LIBRARY} -o ${mesh_fuzz_binary}
-  DEPENDS ${mesh_fuzz_sources} ${mesh_fuzz_headers}
-  COMMENT "Building the mesh reader fuzzer with ${SVODAG_CLANGXX}"
-  VERBATIM)
-add_custom_target(mesh_fuzzer ALL DEPENDS ${mesh_fuzz_binary})
+svodag_fuzzer(mesh_fuzzer ${mesh_fuzz_binary}
+  SOURCES
+    ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_mesh_readers.cpp
+    ${formats_sources}
+    ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
+    ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
+    ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
+  FLAGS -I/usr/include/stb
+  LIBS ${XXHASH_LIBRARY} -ldraco ${STB_LIBRARY})
 
 add_test(NAME fuzz_mesh_readers
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh ${mesh_fuzz_binary} ${SVODAG_MESH_CORPUS}
