@@ -60,6 +60,34 @@ function transformBrick(t, lo, hi) {
   return [out[0] >>> 0, out[1] >>> 0];
 }
 
+// A column of numbers that grows by doubling: a level's nodes and
+// references in typed arrays, a few bytes each, not an object each.
+class Column {
+  constructor(Type, capacity = 1024) {
+    this.Type = Type;
+    this.data = new Type(capacity);
+    this.length = 0;
+  }
+  push(value) {
+    if (this.length === this.data.length) {
+      const bigger = new this.Type(2 * this.data.length);
+      bigger.set(this.data);
+      this.data = bigger;
+    }
+    this.data[this.length++] = value;
+  }
+  done() {
+    return this.data.subarray(0, this.length);
+  }
+}
+
+// Set bits below octant o of an 8-bit mask: a node's reference index for o.
+const kBelow = Uint8Array.from({ length: 256 * 8 }, (_, i) => {
+  let m = (i >> 3) & ((1 << (i & 7)) - 1), c = 0;
+  for (; m; m &= m - 1) ++c;
+  return c;
+});
+
 export class CompactExpander {
   // maxWords: the most plain words the texture may hold (the budget): an
   // expansion past it stops before it is built (a hostile file's nodes,
@@ -69,7 +97,7 @@ export class CompactExpander {
     this.maxWords = maxWords;
     this.words = 0;  // of the levels expanded
     this.group = 0;
-    this.above = null;  // the last level: {nodes, instances, words}
+    this.above = null;  // the last level: {level, node, transform, words, starts}
   }
 
   // Level l's compact bytes; returns the plain words of level l (their
@@ -80,96 +108,111 @@ export class CompactExpander {
   // nodes a level may expand to here (a JavaScript Map's most entries).
   addLevel(l, bytes) {
     const leaves = l === this.depth - 2;
-    let level;
     try {
-      level = leaves ? this.leafLevel(l, bytes) : this.interiorLevel(l, bytes);
+      const level = leaves ? this.leafLevel(l, bytes) : this.interiorLevel(l, bytes);
+      // The instances of this level: (node, transform) pairs, each once, in
+      // the order the level above meets them.
+      const node = new Column(Uint32Array), transform = new Column(Uint8Array), index = new Map();
+      let words = this.words;  // with this level's instances so far
+      const instance = (n, t) => {
+        const key = n * 48 + t;
+        let i = index.get(key);
+        if (i === undefined) {
+          words += leaves ? 2 : 1 + level.refStart[n + 1] - level.refStart[n];
+          if (node.length >= kMaxInstances || words > this.maxWords) throw kTooLarge;
+          index.set(key, (i = node.length));
+          node.push(n), transform.push(t);
+        }
+        return i;
+      };
+      const children = this.instancesOf(l, level, leaves, instance);
+      return this.plainLevel(l, level, leaves, { node: node.done(), transform: transform.done() }, children);
     } catch (e) {
       if (e === kTooLarge) return { words: null, abovePatched: false };
       throw e;
     }
-    // The instances of this level: (node, transform) pairs, each once, in
-    // the order the level above meets them.
-    const instances = [], index = new Map();
-    let words = this.words;  // with this level's instances so far
-    const instance = (node, t) => {
-      const key = node * 48 + t;
-      let i = index.get(key);
-      if (i === undefined) {
-        words += leaves ? 2 : 1 + level.nodes[node].refs.length;
-        if (instances.length >= kMaxInstances || words > this.maxWords) throw kTooLarge;
-        index.set(key, (i = instances.push([node, t]) - 1));
-      }
-      return i;
-    };
-    const children = [];  // per instance of the level above: its children's instances, real octant order
-    try {
-      this.instancesOf(l, level, leaves, instance, children);
-    } catch (e) {
-      if (e === kTooLarge) return { words: null, abovePatched: false };
-      throw e;
-    }
-    return this.plainLevel(l, level, leaves, instances, children);
   }
 
-  // The instances of level l the level above reaches, and each one's children.
-  instancesOf(l, level, leaves, instance, children) {
+  // The instances of level l the level above reaches, and each one's
+  // children's instances in real octant order ({start, of}: instance i's
+  // are of[start[i] .. start[i + 1]]).
+  instancesOf(l, level, leaves, instance) {
     if (l === 0) {
-      if (level.nodes.length !== 1) throw new Error(`level 0 of the DAG: ${level.nodes.length} nodes, not one root`);
+      if (level.count !== 1) throw new Error(`level 0 of the DAG: ${level.count} nodes, not one root`);
       instance(0, level.rootTransform);
-    } else {
-      const above = this.above;
-      // The references of the level above, each into this level.
-      for (const node of above.nodes)
-        for (const r of node.refs) {
-          const child = leaves ? (r.position < level.count ? r.position : undefined) : level.nodeAt.get(r.position);
-          if (child === undefined)
-            throw new Error(`level ${l - 1} of the DAG: node at byte ${node.at} refers to ${leaves ? 'leaf' : 'byte'} ${r.position}, not a ${leaves ? 'leaf' : 'node'} of level ${l}`);
-          r.child = child;
-        }
-      for (const [n, t] of above.instances) {
-        const node = above.nodes[n];
-        const kids = [];
-        for (let o = 0; o < 8; ++o) {
-          const r = node.byOctant[tables.octantFrom[t][o]];
-          if (r) kids.push(instance(r.child, tables.compose[t][r.transform]));
-        }
-        children.push(kids);
-      }
+      return null;
     }
+    const above = this.above, a = above.level;
+    // The references of the level above, each into this level.
+    for (let n = 0; n < a.count; ++n)
+      for (let r = a.refStart[n]; r < a.refStart[n + 1]; ++r) {
+        const position = a.position[r];
+        const child = leaves ? (position < level.count ? position : -1) : level.nodeAt(position);
+        if (child < 0)
+          throw new Error(`level ${l - 1} of the DAG: node at byte ${a.at[n]} refers to ${leaves ? 'leaf' : 'byte'} ${position}, not a ${leaves ? 'leaf' : 'node'} of level ${l}`);
+        a.child[r] = child;
+      }
+    const start = new Uint32Array(above.node.length + 1), of = new Column(Uint32Array);
+    for (let i = 0; i < above.node.length; ++i) {
+      const n = above.node[i], t = above.transform[i], mask = a.mask[n], from = tables.octantFrom[t];
+      for (let o = 0; o < 8; ++o) {
+        const q = from[o];
+        if (!((mask >> q) & 1)) continue;
+        const r = a.refStart[n] + kBelow[(mask << 3) | q];
+        of.push(instance(a.child[r], tables.compose[t][a.transform[r]]));
+      }
+      start[i + 1] = of.length;
+    }
+    return { start, of: of.done() };
   }
 
   plainLevel(l, level, leaves, instances, children) {
     // This level's plain words: a node's mask in real octants, then its
     // references (filled when the next level is in); a leaf's brick transformed.
-    let words;
+    const count = instances.node.length;
+    let words, starts = null;
     if (leaves) {
-      words = new Uint32Array(2 * instances.length);
-      instances.forEach(([n, t], i) => words.set(transformBrick(t, level.masks[2 * n], level.masks[2 * n + 1]), 2 * i));
+      words = new Uint32Array(2 * count);
+      for (let i = 0; i < count; ++i) {
+        const n = instances.node[i];
+        words.set(transformBrick(instances.transform[i], level.masks[2 * n], level.masks[2 * n + 1]), 2 * i);
+      }
     } else {
-      const starts = [];
+      starts = new Uint32Array(count);
       let size = 0;
-      for (const [n] of instances) starts.push(size), (size += 1 + level.nodes[n].refs.length);
+      for (let i = 0; i < count; ++i) {
+        const n = instances.node[i];
+        starts[i] = size;
+        size += 1 + level.refStart[n + 1] - level.refStart[n];
+      }
       words = new Uint32Array(size);
-      instances.forEach(([n, t], i) => {
-        let mask = 0;
-        for (let o = 0; o < 8; ++o) if (level.nodes[n].byOctant[tables.octantFrom[t][o]]) mask |= 1 << o;
-        words[starts[i]] = mask;
-      });
-      level.starts = starts;
+      for (let i = 0; i < count; ++i) {
+        const mask = level.mask[instances.node[i]], from = tables.octantFrom[instances.transform[i]];
+        let real = 0;
+        for (let o = 0; o < 8; ++o) if ((mask >> from[o]) & 1) real |= 1 << o;
+        words[starts[i]] = real;
+      }
     }
     // The level above's references, now that this level's places are known.
     if (l > 0) {
       const above = this.above;
-      above.instances.forEach((_, i) => children[i].forEach((c, k) => (above.words[above.starts[i] + 1 + k] = leaves ? c : level.starts[c])));
+      for (let i = 0; i < above.node.length; ++i)
+        for (let k = children.start[i]; k < children.start[i + 1]; ++k) {
+          const c = children.of[k];
+          above.words[above.starts[i] + 1 + k - children.start[i]] = leaves ? c : starts[c];
+        }
     }
-    this.above = { nodes: level.nodes, instances, words, starts: level.starts };
+    this.above = { level, node: instances.node, transform: instances.transform, words, starts };
     this.words += words.length;
     // Each plain node's stored node (its colour counts, which no transform changes).
-    const stored = { of: Uint32Array.from(instances, ([n]) => n), count: leaves ? level.count : level.nodes.length };
+    const stored = { of: instances.node, count: level.count };
     return { words, abovePatched: l > 0, stored };
   }
 
-  // An interior level's prefix and nodes: {nodes: [{at, refs, byOctant}], nodeAt: byte -> node, rootTransform}.
+  // An interior level's prefix and nodes, as columns: node n starts at byte
+  // at[n] with octant mask mask[n]; its references (in octant order) are
+  // refStart[n] .. refStart[n + 1], each a position, a transform and (once
+  // the level below is read) the child's index there.
   interiorLevel(l, bytes) {
     const where = `level ${l} of the DAG`;
     const fault = (what) => {
@@ -187,42 +230,58 @@ export class CompactExpander {
     const tbits = group === 48 ? 6 : 3;
     const body = bytes.subarray(8);
     const end = body.length;
-    const nodes = [], nodeAt = new Map();
+    const at = new Column(Uint32Array), mask = new Column(Uint8Array), refStart = new Column(Uint32Array);
+    const position = new Column(Float64Array), transform = new Column(Uint8Array);
+    refStart.push(0);
     // Each node is an instance (every node below the root is referred to)
     // of at least two plain words: past these the level cannot be built,
-    // so its nodes are not all read in (nor a Map past its 2^24 entries).
+    // so its nodes are not all read in.
     const most = Math.min(kMaxInstances, Math.floor((this.maxWords - this.words) / 2));
-    for (let at = 0; at < end; ) {
-      if (nodes.length >= most) throw kTooLarge;
-      if (end - at < 2) fault(`node at byte ${at} is cut short`);
-      const header = body[at] | (body[at + 1] << 8);
-      if (header === 0) fault(`node at byte ${at} is empty`);
-      const node = { at, refs: [], byOctant: new Array(8).fill(null) };
-      let bit = 8 * at + 16;
+    for (let offset = 0; offset < end; ) {
+      if (at.length >= most) throw kTooLarge;
+      if (end - offset < 2) fault(`node at byte ${offset} is cut short`);
+      const header = body[offset] | (body[offset + 1] << 8);
+      if (header === 0) fault(`node at byte ${offset} is empty`);
+      let bit = 8 * offset + 16, octants = 0;
       for (let o = 0; o < 8; ++o) {
         const code = (header >> (2 * o)) & 3;
         if (code === 0) continue;
         const w = width[code];
-        if (8 * end - bit < w) fault(`node at byte ${at} is cut short`);
+        if (8 * end - bit < w) fault(`node at byte ${offset} is cut short`);
         const lo = readBits(body, bit, Math.min(w, 32)), hi = w > 32 ? readBits(body, bit + 32, w - 32) : 0;
         bit += w;
-        const transform = lo % 2 ** tbits;
-        if (transform >= group) fault(`node at byte ${at}: octant ${o}'s transform ${transform} is not in the group of ${group}`);
+        const t = lo % 2 ** tbits;
+        if (t >= group) fault(`node at byte ${offset}: octant ${o}'s transform ${t} is not in the group of ${group}`);
         // Past 2^53 a position lies past any level: keep it as such.
-        const position = hi >= 2 ** 21 ? Infinity : (hi * 2 ** 32 + lo - transform) / 2 ** tbits;
-        const r = { position, transform, child: -1 };
-        node.refs.push(r);
-        node.byOctant[o] = r;
+        position.push(hi >= 2 ** 21 ? Infinity : (hi * 2 ** 32 + lo - t) / 2 ** tbits);
+        transform.push(t);
+        octants |= 1 << o;
       }
-      nodeAt.set(at, nodes.push(node) - 1);
-      at = Math.ceil(bit / 8);
+      at.push(offset), mask.push(octants), refStart.push(position.length);
+      offset = Math.ceil(bit / 8);
     }
-    return { nodes, nodeAt, rootTransform: root };
+    const starts = at.done();
+    // The node starting at byte p, or -1: the starts are increasing.
+    const nodeAt = (p) => {
+      let lo = 0, hi = starts.length - 1;
+      while (lo <= hi) {
+        const mid = (lo + hi) >> 1;
+        if (starts[mid] === p) return mid;
+        if (starts[mid] < p) lo = mid + 1;
+        else hi = mid - 1;
+      }
+      return -1;
+    };
+    return {
+      count: starts.length, at: starts, mask: mask.done(), refStart: refStart.done(),
+      position: position.done(), transform: transform.done(), child: new Int32Array(position.length),
+      nodeAt, rootTransform: root,
+    };
   }
 
   leafLevel(l, bytes) {
     if (bytes.length % 8 !== 0) throw new Error(`leaf level ${l} of the DAG: ${bytes.length} bytes, not whole leaves`);
     const masks = new Uint32Array(bytes.buffer, bytes.byteOffset, bytes.length / 4);
-    return { masks, count: masks.length / 2, nodes: [] };
+    return { masks, count: masks.length / 2 };
   }
 }
