@@ -235,8 +235,8 @@ TEST(GltfAttack, SparseAccessorsAreReadAndTheirIndicesChecked) {
   path = writeFile("sparse-huge.gltf", huge);
   EXPECT_EQ(streamError(path, withColour()),
             path + where +
-                ": a sparse accessor of 100000000 elements (at most 67108864 values "
-                "are decoded)");
+                ": a sparse accessor of 100000000 elements without a buffer view (at most "
+                "67108864 values of zeros)");
 }
 
 TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {

@@ -2,10 +2,17 @@
 // (Debian's libtinygltf, docs/colour.md says why): the triangles of every
 // mesh instance of the default scene, moved by their nodes' transforms, and
 // their colours: baseColorFactor times COLOR_0 times baseColorTexture at
-// TEXCOORD_n. The whole model is held in memory while it is read.
+// TEXCOORD_n. Only the JSON is held in memory (its size bounded by the
+// memory budget): the buffers are mapped from their files (a .glb's BIN
+// chunk in place) and read through the mapping, so a model larger than
+// memory streams. The JSON is parsed once, here, and its objects handed to
+// tinygltf's own parsers (the header's implementation is in this file); the
+// buffers and images, which tinygltf would copy into memory, are read here.
 // Debian's header-only route (its README.Debian): the implementation in
 // this file, stb_image from libstb for the images, nlohmann-json for the JSON.
 // Before tinygltf, which declares it under hidden visibility.
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #define TINYGLTF_IMPLEMENTATION
@@ -25,9 +32,9 @@
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/file_mapping.h"
 #include "formats/mesh/readers.h"
 #include "formats/mesh/side_files.h"
-
 namespace svodag {
 
 namespace {
@@ -101,52 +108,39 @@ size_t tooDeepAt(std::string_view json) {
   return std::string_view::npos;
 }
 
-// The JSON chunk of a .glb, empty if it is no GLB (tinygltf says so).
-std::string_view glbJson(std::string_view glb) {
-  uint32_t type = 0, length = 0;
-  if (glb.size() < 20 || glb.substr(0, 4) != "glTF") return {};
-  std::memcpy(&length, glb.data() + 12, 4);
-  std::memcpy(&type, glb.data() + 16, 4);
-  if (type != 0x4E4F534A || length > glb.size() - 20) return {};
-  return glb.substr(20, length);
-}
-
-// tinygltf 2.8 refuses an indices accessor without a buffer view, which is what a
-// KHR_draco_mesh_compression primitive has (its corners are in the Draco data, which is what
-// is read): such a primitive's "indices" is dropped from the JSON before tinygltf reads it.
-std::string withoutDracoIndices(const std::string& text) {
-  nlohmann::json json = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (json.is_discarded() || !json.is_object() || !json.contains("meshes") ||
-      !json["meshes"].is_array())
-    return text;  // tinygltf says what is wrong
-  for (nlohmann::json& mesh : json["meshes"]) {
-    if (!mesh.is_object() || !mesh.contains("primitives") || !mesh["primitives"].is_array())
-      continue;
-    for (nlohmann::json& primitive : mesh["primitives"])
-      if (primitive.is_object() && primitive.contains("extensions") &&
-          primitive["extensions"].is_object() &&
-          primitive["extensions"].contains("KHR_draco_mesh_compression"))
-        primitive.erase("indices");
+// A .glb's JSON and BIN chunks, each checked to lie inside the file and the GLB's own length
+// (any u32 a header gives, without overflow). `bin` stays empty without a BIN chunk.
+struct GlbChunks {
+  std::string_view json, bin;
+};
+GlbChunks splitGlb(std::string_view glb, const std::string& path) {
+  auto word = [&](size_t at) {
+    uint32_t w = 0;
+    std::memcpy(&w, glb.data() + at, 4);
+    return uint64_t{w};
+  };
+  if (glb.size() < 20 || glb.substr(0, 4) != "glTF")
+    throwInputError(path + ": not a binary glTF (.glb): no glTF header");
+  if (word(4) != 2)
+    throwInputError(path + ": GLB version " + std::to_string(word(4)) + " (this reader reads 2)");
+  const uint64_t length = word(8);
+  if (length > glb.size() || length < 20)
+    throwInputError(path + ": the GLB header's length " + std::to_string(length) +
+                    " is not that of the file (" + std::to_string(glb.size()) + " bytes)");
+  const uint64_t jsonLength = word(12);
+  if (word(16) != 0x4E4F534A || jsonLength > length - 20)
+    throwInputError(path + ": the GLB's first chunk is no JSON chunk within its " +
+                    std::to_string(length) + " bytes");
+  GlbChunks chunks{glb.substr(20, jsonLength), {}};
+  const uint64_t binAt = 20 + (jsonLength + 3) / 4 * 4;  // chunks start 4-byte aligned
+  if (binAt + 8 <= length && word(binAt + 4) == 0x004E4942) {
+    const uint64_t binLength = word(binAt);
+    if (binLength > length - binAt - 8)
+      throwInputError(path + ": the GLB's BIN chunk of " + std::to_string(binLength) +
+                      " bytes runs past its " + std::to_string(length) + " bytes");
+    chunks.bin = glb.substr(binAt + 8, binLength);
   }
-  return json.dump();
-}
-
-// A .glb with its JSON chunk replaced by edit(JSON); unchanged if it is no GLB (tinygltf says so).
-std::string withGlbJson(const std::string& glb, std::string (*edit)(const std::string&)) {
-  const std::string_view chunk = glbJson(glb);
-  if (chunk.empty()) return glb;
-  const size_t jsonLength = chunk.size();
-  std::string json = edit(std::string(chunk));
-  json.resize((json.size() + 3) / 4 * 4, ' ');  // chunks are 4-byte aligned, JSON padded by blanks
-  std::string out = glb.substr(0, 12);
-  const uint32_t length = uint32_t(json.size()), type = 0x4E4F534A;
-  out.append(reinterpret_cast<const char*>(&length), 4);
-  out.append(reinterpret_cast<const char*>(&type), 4);
-  out += json;
-  out += glb.substr(20 + jsonLength);
-  const uint32_t total = uint32_t(out.size());
-  std::memcpy(out.data() + 8, &total, 4);
-  return out;
+  return chunks;
 }
 
 WrapMode wrapOf(int mode) {
@@ -155,80 +149,34 @@ WrapMode wrapOf(int mode) {
                                                          : WrapMode::Repeat;
 }
 
+// The model as tinygltf parses it, with its buffers' bytes, which are read here (mapped from
+// their files, or decoded from data: URIs) rather than copied into tinygltf's Buffer::data.
+struct Gltf {
+  tinygltf::Model model;
+  std::vector<std::span<const unsigned char>> buffers;
+};
+
 // The bytes of buffer view `index`, checked to lie inside its buffer (without overflow: offsets
 // and lengths are any u64 the JSON gives).
-std::span<const unsigned char> viewBytes(const tinygltf::Model& model, int index,
-                                         const std::string& at) {
-  if (index < 0 || size_t(index) >= model.bufferViews.size())
+std::span<const unsigned char> viewBytes(const Gltf& gltf, int index, const std::string& at) {
+  if (index < 0 || size_t(index) >= gltf.model.bufferViews.size())
     throwInputError(at + ": no buffer view " + std::to_string(index));
-  const tinygltf::BufferView& view = model.bufferViews[size_t(index)];
-  if (view.buffer < 0 || size_t(view.buffer) >= model.buffers.size())
+  const tinygltf::BufferView& view = gltf.model.bufferViews[size_t(index)];
+  if (view.buffer < 0 || size_t(view.buffer) >= gltf.buffers.size())
     throwInputError(at + ": buffer view " + std::to_string(index) + " has no buffer");
-  const std::vector<unsigned char>& buffer = model.buffers[size_t(view.buffer)].data;
+  const std::span<const unsigned char> buffer = gltf.buffers[size_t(view.buffer)];
   if (view.byteLength > buffer.size() || view.byteOffset > buffer.size() - view.byteLength)
     throwInputError(at + ": buffer view " + std::to_string(index) + " lies outside its buffer");
-  return {buffer.data() + view.byteOffset, view.byteLength};
+  return buffer.subspan(view.byteOffset, view.byteLength);
 }
 
-// An accessor's elements, checked against its buffer view.
+// An accessor's elements, checked against its buffer view. A sparse accessor is read through
+// its indices (checked to increase, as the spec says) by binary search: nothing is decoded, so
+// it costs no memory however many elements it has.
 class AccessorView {
  public:
   AccessorView() = default;
-  AccessorView(const tinygltf::Model& model, int index, const std::string& where) {
-    if (index < 0 || size_t(index) >= model.accessors.size())
-      throwInputError(where + ": no accessor " + std::to_string(index));
-    const tinygltf::Accessor& a = model.accessors[size_t(index)];
-    const std::string at = where + ": accessor " + std::to_string(index);
-    components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
-    type_ = a.componentType;
-    normalized_ = a.normalized;
-    count_ = a.count;
-    if (components_ <= 0 || tinygltf::GetComponentSizeInBytes(uint32_t(type_)) <= 0)
-      throwInputError(at + ": unknown type or component type");
-    if (!a.sparse.isSparse) {
-      bind(model, a.bufferView, a.byteOffset, at);
-      return;
-    }
-    // Sparse: the base (zeros without a buffer view) with its replaced elements, held decoded.
-    if (count_ > kMaxSparseValues / size_t(std::max(components_, 1)))
-      throwInputError(at + ": a sparse accessor of " + std::to_string(count_) +
-                      " elements (at most " + std::to_string(kMaxSparseValues) +
-                      " values are decoded)");
-    if (a.bufferView >= 0) bind(model, a.bufferView, a.byteOffset, at);
-    auto decoded = std::make_shared<std::vector<double>>(count_ * size_t(components_), 0.0);
-    for (size_t i = 0; a.bufferView >= 0 && i < count_; ++i)
-      for (int c = 0; c < components_; ++c)
-        (*decoded)[i * size_t(components_) + size_t(c)] = get(i, c);
-    const auto& sparse = a.sparse;
-    if (sparse.count < 0 || sparse.indices.byteOffset < 0 || sparse.values.byteOffset < 0)
-      throwInputError(at + ": a negative sparse count or offset");
-    const int indexType = sparse.indices.componentType;
-    if (indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
-        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
-        indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
-      throwInputError(at + ": sparse indices must be unsigned bytes, shorts or ints");
-    AccessorView indices, values;
-    indices.components_ = 1, indices.type_ = indexType, indices.count_ = size_t(sparse.count);
-    indices.bind(model, sparse.indices.bufferView, uint64_t(sparse.indices.byteOffset),
-                 at + " sparse indices");
-    values.components_ = components_, values.type_ = type_, values.normalized_ = normalized_;
-    values.count_ = size_t(sparse.count);
-    values.bind(model, sparse.values.bufferView, uint64_t(sparse.values.byteOffset),
-                at + " sparse values");
-    for (size_t k = 0; k < size_t(sparse.count); ++k) {
-      const uint64_t element = uint64_t(indices.get(k, 0));
-      if (element >= count_)
-        throwInputError(at + ": sparse index " + std::to_string(k) + " is " +
-                        std::to_string(element) + ", past its " + std::to_string(count_) +
-                        " elements");
-      for (int c = 0; c < components_; ++c)
-        (*decoded)[element * size_t(components_) + size_t(c)] = values.get(k, c);
-    }
-    data_ = reinterpret_cast<const unsigned char*>(decoded->data());
-    stride_ = sizeof(double) * size_t(components_);
-    type_ = kDecodedDouble, normalized_ = false;
-    decoded_ = std::move(decoded);
-  }
+  AccessorView(const Gltf& gltf, int index, const std::string& where);
 
   // Values decoded elsewhere (a Draco primitive's), `components` floats or one u32 each.
   AccessorView(const float* values, size_t count, int components)
@@ -248,6 +196,7 @@ class AccessorView {
   int components() const { return components_; }
   int componentType() const { return type_; }
   double get(size_t i, int c) const {
+    if (sparse_) return sparseGet(i, c);
     const unsigned char* p = data_ + i * stride_;
     auto load = [&](auto v) {
       std::memcpy(&v, p + sizeof v * size_t(c), sizeof v);
@@ -264,23 +213,22 @@ class AccessorView {
         return normalized_ ? std::max(load(int8_t{}) / 127.0, -1.0) : load(int8_t{});
       case TINYGLTF_COMPONENT_TYPE_SHORT:
         return normalized_ ? std::max(load(int16_t{}) / 32767.0, -1.0) : load(int16_t{});
-      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+      default:  // TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT
         return load(uint32_t{});
-      default:  // kDecodedDouble
-        return load(double{});
     }
   }
 
  private:
-  static constexpr int kDecodedDouble = 0;  // no glTF component type: doubles decoded here
-  static constexpr size_t kMaxSparseValues = size_t{1} << 26;
+  static constexpr size_t kMaxSparseZeros = size_t{1} << 26;
+  struct Sparse;
+
+  double sparseGet(size_t i, int c) const;
 
   // Views `count_` elements of `type_` x `components_` at `byteOffset` in buffer view `viewIndex`,
   // checked to fit without overflow.
-  void bind(const tinygltf::Model& model, int viewIndex, uint64_t byteOffset,
-            const std::string& at) {
-    const std::span<const unsigned char> bytes = viewBytes(model, viewIndex, at);
-    const tinygltf::BufferView& view = model.bufferViews[size_t(viewIndex)];
+  void bind(const Gltf& gltf, int viewIndex, uint64_t byteOffset, const std::string& at) {
+    const std::span<const unsigned char> bytes = viewBytes(gltf, viewIndex, at);
+    const tinygltf::BufferView& view = gltf.model.bufferViews[size_t(viewIndex)];
     const int componentBytes = tinygltf::GetComponentSizeInBytes(uint32_t(type_));
     if (components_ <= 0 || componentBytes <= 0)
       throwInputError(at + ": unknown type or component type");
@@ -301,15 +249,89 @@ class AccessorView {
   size_t stride_ = 0, count_ = 0;
   int components_ = 0, type_ = 0;
   bool normalized_ = false;
-  std::shared_ptr<const std::vector<double>> decoded_;  // a sparse accessor's elements
+  std::shared_ptr<const Sparse> sparse_;
 };
 
-// One primitive of one node: its triangles in order.
-struct Draw {
+struct AccessorView::Sparse {
+  AccessorView base;  // no elements: zeros
+  AccessorView indices, values;
+};
+
+AccessorView::AccessorView(const Gltf& gltf, int index, const std::string& where) {
+  const tinygltf::Model& model = gltf.model;
+  if (index < 0 || size_t(index) >= model.accessors.size())
+    throwInputError(where + ": no accessor " + std::to_string(index));
+  const tinygltf::Accessor& a = model.accessors[size_t(index)];
+  const std::string at = where + ": accessor " + std::to_string(index);
+  components_ = tinygltf::GetNumComponentsInType(uint32_t(a.type));
+  type_ = a.componentType;
+  normalized_ = a.normalized;
+  count_ = a.count;
+  if (components_ <= 0 || tinygltf::GetComponentSizeInBytes(uint32_t(type_)) <= 0)
+    throwInputError(at + ": unknown type or component type");
+  if (!a.sparse.isSparse) {
+    bind(gltf, a.bufferView, a.byteOffset, at);
+    return;
+  }
+  // Without a buffer view the base is zeros, of any count a few bytes declare: bounded.
+  if (a.bufferView < 0 && count_ > kMaxSparseZeros / size_t(std::max(components_, 1)))
+    throwInputError(at + ": a sparse accessor of " + std::to_string(count_) +
+                    " elements without a buffer view (at most " + std::to_string(kMaxSparseZeros) +
+                    " values of zeros)");
+  auto sparse = std::make_shared<Sparse>();
+  if (a.bufferView >= 0) {
+    sparse->base = *this;
+    sparse->base.bind(gltf, a.bufferView, a.byteOffset, at);
+  }
+  const auto& s = a.sparse;
+  if (s.count < 0 || s.indices.byteOffset < 0 || s.values.byteOffset < 0)
+    throwInputError(at + ": a negative sparse count or offset");
+  const int indexType = s.indices.componentType;
+  if (indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+      indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+      indexType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+    throwInputError(at + ": sparse indices must be unsigned bytes, shorts or ints");
+  AccessorView& indices = sparse->indices;
+  AccessorView& values = sparse->values;
+  indices.components_ = 1, indices.type_ = indexType, indices.count_ = size_t(s.count);
+  indices.bind(gltf, s.indices.bufferView, uint64_t(s.indices.byteOffset), at + " sparse indices");
+  values.components_ = components_, values.type_ = type_, values.normalized_ = normalized_;
+  values.count_ = size_t(s.count);
+  values.bind(gltf, s.values.bufferView, uint64_t(s.values.byteOffset), at + " sparse values");
+  for (size_t k = 0; k < size_t(s.count); ++k) {
+    const uint64_t element = uint64_t(indices.get(k, 0));
+    if (element >= count_)
+      throwInputError(at + ": sparse index " + std::to_string(k) + " is " +
+                      std::to_string(element) + ", past its " + std::to_string(count_) +
+                      " elements");
+    if (k > 0 && element <= uint64_t(indices.get(k - 1, 0)))
+      throwInputError(at + ": sparse index " + std::to_string(k) + " is " +
+                      std::to_string(element) + ", not above the one before it");
+  }
+  sparse_ = std::move(sparse);
+}
+
+double AccessorView::sparseGet(size_t i, int c) const {
+  size_t low = 0, high = sparse_->indices.count();  // the first index >= i lies in [low, high]
+  while (low < high) {
+    const size_t middle = low + (high - low) / 2;
+    if (uint64_t(sparse_->indices.get(middle, 0)) < i)
+      low = middle + 1;
+    else
+      high = middle;
+  }
+  if (low < sparse_->indices.count() && uint64_t(sparse_->indices.get(low, 0)) == i)
+    return sparse_->values.get(low, c);
+  return sparse_->base.count() ? sparse_->base.get(i, c) : 0.0;
+}
+
+// One primitive of one mesh, read once however many nodes draw it: its triangles in order.
+struct Part {
   std::string where;  // "model.glb: mesh 0 primitive 1"
-  Matrix matrix;
+  bool drawn = true;  // false: points or lines, which have no surface
   int mode = TINYGLTF_MODE_TRIANGLES;
   AccessorView positions, indices, colours, texCoords;
+  std::vector<AccessorView> targets;  // each morph target's POSITION displacements
   bool indexed = false, hasColours = false, coloured = false;
   LinearRgb factor{1, 1, 1};
   int32_t texture = -1;
@@ -323,27 +345,130 @@ struct Draw {
   }
 };
 
+// A part drawn by one node: its world matrix and its morph weights.
+struct Draw {
+  const Part* part = nullptr;
+  Matrix matrix;
+  const std::vector<double>* weights = nullptr;  // the node's, or its mesh's default
+};
+
+Matrix identity() { return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}; }
+
+// The mesh instances of a scene, one at a time: a depth-first walk of its node graph that holds
+// only the path it is on (at most kMaxDepth nodes), so that a node shared by a million parents
+// costs no memory per instance. Checks what it walks: nodes and meshes that exist, no cycle, the
+// depth, and the instances (nodes and primitives counted once per path) a walk may make.
+class SceneWalk {
+ public:
+  static constexpr int kMaxDepth = 64;
+  static constexpr uint64_t kMaxInstances = uint64_t{1} << 20;
+
+  SceneWalk(const tinygltf::Model& model, std::vector<int> roots, std::string path)
+      : model_(model),
+        roots_(std::move(roots)),
+        path_(std::move(path)),
+        onPath_(model.nodes.size(), false),
+        visited_(model.nodes.size(), false) {}
+
+  // The next primitive to draw: its mesh and primitive index, world matrix and weights; false
+  // once the walk is done.
+  bool next(int& mesh, int& primitive, Matrix& matrix, const std::vector<double>*& weights) {
+    while (true) {
+      if (stack_.empty()) {
+        if (root_ >= roots_.size()) return false;
+        push(roots_[root_++], identity());
+        continue;
+      }
+      Frame& f = stack_.back();
+      const tinygltf::Node& node = model_.nodes[size_t(f.node)];
+      if (node.mesh >= 0 && f.primitive < model_.meshes[size_t(node.mesh)].primitives.size()) {
+        count(path_ + ": mesh " + std::to_string(node.mesh));
+        mesh = node.mesh, primitive = int(f.primitive++);
+        // A skinned mesh is drawn in its bind pose: the spec has its node's transform ignored.
+        matrix = node.skin >= 0 ? identity() : f.matrix;
+        weights = node.weights.empty() ? &model_.meshes[size_t(node.mesh)].weights : &node.weights;
+        return true;
+      }
+      if (f.child < node.children.size()) {
+        const int child = node.children[f.child++];
+        push(child, f.matrix);
+        continue;
+      }
+      onPath_[size_t(f.node)] = false;
+      stack_.pop_back();
+    }
+  }
+
+  bool visited(size_t node) const { return visited_[node]; }
+
+ private:
+  struct Frame {
+    int node;
+    Matrix matrix;
+    size_t child = 0, primitive = 0;  // the next of each to walk
+  };
+
+  void push(int index, const Matrix& parent) {
+    if (index < 0 || size_t(index) >= model_.nodes.size())
+      throwInputError(path_ + ": node " + std::to_string(index) + " does not exist");
+    if (onPath_[size_t(index)])
+      throwInputError(path_ + ": node " + std::to_string(index) + " lies on a cycle");
+    // A node of several parents (instancing, against the spec but written by exporters) is drawn
+    // once per path: n levels of two parents are 2^n paths, so the paths are counted.
+    count(path_ + ": node " + std::to_string(index));
+    visited_[size_t(index)] = true;
+    if (stack_.size() > size_t(kMaxDepth))
+      throwInputError(path_ + ": node " + std::to_string(index) + ": nodes nested more than " +
+                      std::to_string(kMaxDepth) + " deep");
+    const tinygltf::Node& node = model_.nodes[size_t(index)];
+    if (node.skin >= 0 && size_t(node.skin) >= model_.skins.size())
+      throwInputError(path_ + ": node " + std::to_string(index) + ": no skin " +
+                      std::to_string(node.skin));
+    if (node.mesh >= 0 && size_t(node.mesh) >= model_.meshes.size())
+      throwInputError(path_ + ": node " + std::to_string(index) + ": no mesh " +
+                      std::to_string(node.mesh));
+    onPath_[size_t(index)] = true;
+    stack_.push_back({index, multiply(parent, localMatrix(node))});
+  }
+
+  void count(const std::string& at) {
+    if (++instances_ > kMaxInstances)
+      throwInputError(at + ": more than " + std::to_string(kMaxInstances) +
+                      " node and primitive instances (nodes shared by several parents multiply)");
+  }
+
+  const tinygltf::Model& model_;
+  std::vector<int> roots_;
+  std::string path_;
+  size_t root_ = 0;
+  std::vector<Frame> stack_;
+  std::vector<bool> onPath_, visited_;
+  uint64_t instances_ = 0;
+};
+
 class GltfTriangleStream final : public TriangleStream {
  public:
   GltfTriangleStream(const MeshSource& source, const ReadOptions& options)
       : TriangleStream(source.path),
         colour_(options.colour),
         skipBad_(options.skipBad),
-        files_{options.sideFilesUnder, {}} {
+        under_(options.sideFilesUnder),
+        budget_(std::max<uint64_t>(options.vertexMemoryBudget, kMinJsonBudget)) {
     load(source);
   }
 
   size_t next(std::vector<Triangle>& out, size_t max) override {
     out.clear();
     colours_.clear();
-    while (out.size() < max && draw_ < draws_.size()) {
-      const Draw& d = draws_[draw_];
-      if (triangle_ >= d.triangleCount()) {
-        ++draw_, triangle_ = 0;
+    while (out.size() < max) {
+      if (!draw_.part || triangle_ >= draw_.part->triangleCount()) {
+        if (!nextDraw()) break;
         continue;
       }
-      emit(d, triangle_++, out);
+      emit(draw_, triangle_++, out);
+      if (++sinceRelease_ >= kReleaseEvery) releasePages();
     }
+    if (out.empty()) throwIfChanged();  // the end: what was read is what the files hold
     return out.size();
   }
 
@@ -353,74 +478,237 @@ class GltfTriangleStream final : public TriangleStream {
     return anyColour_ ? &colours_ : nullptr;
   }
   std::vector<TextureRef> textures() const override { return textures_; }
-  std::vector<std::string> filesRead() const override { return files_.read; }
+  std::vector<std::string> filesRead() const override { return filesRead_; }
 
  private:
+  // The JSON is parsed into memory (nlohmann's values take a few times the text): it may be at
+  // most the reader's share of --memory (ReadOptions::vertexMemoryBudget), or this when smaller.
+  static constexpr uint64_t kMinJsonBudget = uint64_t{1} << 20;
+  // Triangles between two looks at the mappings: their pages are handed back when the buffers
+  // together are larger than the budget, and the files are checked for a change.
+  static constexpr uint64_t kReleaseEvery = uint64_t{1} << 18;
+
   void load(const MeshSource& source) {
-    tinygltf::TinyGLTF loader;
-    std::string err, warn;
     const bool binary =
         source.path.size() >= 4 && (source.path.compare(source.path.size() - 4, 4, ".glb") == 0 ||
                                     source.path.compare(source.path.size() - 4, 4, ".GLB") == 0);
-    // The library's own file functions, but no shell expansion of the names a file gives (wordexp).
-    loader.SetFsCallbacks({&fileExists, &keepPath, &readWholeFile, &refuseWrite, &files_});
-    // --no-colour decodes no image.
-    loader.SetImageLoader(colour_ ? &loadImage : &skipImage, nullptr);
-    std::string bytes;
-    std::string folder;  // what the file's URIs are relative to
-    if (source.bytes) {
-      bytes = *source.bytes;
-    } else {
-      readFileInChunks(source.path, [&](const char* data, size_t n) { bytes.append(data, n); });
-      folder = std::filesystem::path(source.path).parent_path().string();
-    }
-    const std::string_view json = binary ? glbJson(bytes) : std::string_view(bytes);
+    file_ = std::make_unique<MappedFile>(source);
+    mapped_ = !source.bytes;
+    if (!source.bytes) folder_ = std::filesystem::path(source.path).parent_path().string();
+    const std::string_view bytes(file_->begin(), file_->size());
+    const GlbChunks chunks = binary ? splitGlb(bytes, path()) : GlbChunks{bytes, {}};
+    const std::string_view json = chunks.json;
+    if (json.size() > budget_)
+      throwInputError(path() + ": its JSON" + (binary ? " chunk" : "") + " is " +
+                      std::to_string(json.size()) + " bytes, more than the " +
+                      std::to_string(budget_) +
+                      " a glTF's JSON may have under this memory budget (a quarter of --memory; "
+                      "buffers belong in .bin files or the GLB's BIN chunk, which are mapped)");
     if (const size_t at = tooDeepAt(json); at != std::string_view::npos)
       throwInputError(path() + ": JSON" + (binary ? " chunk" : "") + " byte " + std::to_string(at) +
                       ": nested deeper than " + std::to_string(kMaxJsonDepth) +
                       " arrays and objects");
-    checkSideFiles(json, folder);
-    if (bytes.find("KHR_draco_mesh_compression") != std::string::npos)
-      bytes = binary ? withGlbJson(bytes, withoutDracoIndices) : withoutDracoIndices(bytes);
-    const bool ok =
-        binary ? loader.LoadBinaryFromMemory(&model_, &err, &warn,
-                                             reinterpret_cast<const unsigned char*>(bytes.data()),
-                                             unsigned(bytes.size()), folder)
-               : loader.LoadASCIIFromString(&model_, &err, &warn, bytes.data(),
-                                            unsigned(bytes.size()), folder);
-    if (!ok) throwInputError(path() + ": " + (err.empty() ? "not a glTF file" : trim(err)));
+    {
+      nlohmann::json document;
+      try {
+        document = nlohmann::json::parse(json.begin(), json.end());
+      } catch (const std::exception& e) {
+        throwInputError(path() + ": " + e.what());
+      }
+      file_->throwIfChanged();
+      if (!binary) file_.reset();  // a .gltf's mapping is its JSON: parsed
+      parse(document, binary, chunks.bin);
+    }  // the JSON's values are freed: the model holds what is read
     checkRequiredExtensions();
-    if (!warn.empty()) warnings_.push_back(path() + ": " + trim(warn));
-    loadWarning_ = trim(warn);
-    std::replace(loadWarning_.begin(), loadWarning_.end(), '\n', ';');  // one line in a message
-    const int scene = model_.defaultScene >= 0 ? model_.defaultScene : 0;
-    visited_.assign(model_.nodes.size(), false);
-    onPath_.assign(model_.nodes.size(), false);
-    if (model_.scenes.empty()) {
+    const tinygltf::Model& model = gltf_.model;
+    const int scene = model.defaultScene >= 0 ? model.defaultScene : 0;
+    std::vector<int> roots;
+    if (model.scenes.empty()) {
       // No scene: every root node (each child is drawn under its parent only).
-      std::vector<bool> isChild(model_.nodes.size(), false);
-      for (const tinygltf::Node& node : model_.nodes)
+      std::vector<bool> isChild(model.nodes.size(), false);
+      for (const tinygltf::Node& node : model.nodes)
         for (int child : node.children)
           if (child >= 0 && size_t(child) < isChild.size()) isChild[size_t(child)] = true;
-      for (size_t n = 0; n < model_.nodes.size(); ++n)
-        if (!isChild[n]) visit(int(n), identity(), 0);
-      // Nodes that are all someone's child lie on a cycle: an error.
-      for (size_t n = 0; n < model_.nodes.size(); ++n)
-        if (!visited_[n]) visit(int(n), identity(), 0);
+      for (size_t n = 0; n < model.nodes.size(); ++n)
+        if (!isChild[n]) roots.push_back(int(n));
     } else {
-      if (size_t(scene) >= model_.scenes.size())
+      if (size_t(scene) >= model.scenes.size())
         throwInputError(path() + ": scene " + std::to_string(scene) + " does not exist");
-      for (int n : model_.scenes[size_t(scene)].nodes) visit(n, identity(), 0);
+      roots = model.scenes[size_t(scene)].nodes;
     }
+    // A first walk reads every part drawn and checks every instance: errors come before the
+    // first triangle, as they did when the instances were listed.
+    SceneWalk check(model, roots, path());
+    int mesh = 0, primitive = 0;
+    Matrix matrix;
+    const std::vector<double>* weights = nullptr;
+    while (check.next(mesh, primitive, matrix, weights))
+      checkDraw(partOf(mesh, primitive), weights);
+    if (model.scenes.empty())
+      // Nodes that are all someone's child lie on a cycle: an error.
+      for (size_t n = 0; n < model.nodes.size(); ++n)
+        if (!check.visited(n)) {
+          SceneWalk cycle(model, {int(n)}, path());
+          while (cycle.next(mesh, primitive, matrix, weights)) {
+          }
+          throwInputError(path() + ": node " + std::to_string(n) + " lies on a cycle");
+        }
+    walk_ = std::make_unique<SceneWalk>(model, std::move(roots), path());
+    for (const FileMapping& m : sideMappings_) mappedBytes_ += m.size();
+    if (binary && mapped_) mappedBytes_ += file_->size();
+  }
+
+  // The JSON's objects through tinygltf's own parsers, in the order its LoadFromString takes
+  // them; the buffers and images here, whose bytes it would copy. Cameras, animations, skins
+  // and lights draw no triangle: not read.
+  void parse(const nlohmann::json& v, bool binary, std::string_view bin) {
+    tinygltf::Model& model = gltf_.model;
+    if (!v.is_object()) throwInputError(path() + ": Root element is not a JSON object");
+    const auto asset = v.find("asset");
+    if (asset == v.end() || !asset->is_object() || !asset->contains("version") ||
+        !(*asset)["version"].is_string())
+      throwInputError(path() + ": \"asset\" object not found in .gltf or not an object type");
+    std::string err;
+    auto each = [&](const char* member, const auto& parseOne) {
+      const auto found = v.find(member);
+      if (found == v.end() || !found->is_array()) return;
+      for (size_t i = 0; i < found->size(); ++i) {
+        const nlohmann::json& o = (*found)[i];
+        if (!o.is_object())
+          throwInputError(path() + ": " + member + " " + std::to_string(i) +
+                          " is not a JSON object");
+        if (!parseOne(o, i)) throwInputError(path() + ": " + trim(err));
+      }
+    };
+    // Each of `member` parsed by tinygltf's `parseOne(&item, o)` onto the end of `list`.
+    auto eachInto = [&](const char* member, auto& list, const auto& parseOne) {
+      each(member, [&](const nlohmann::json& o, size_t) {
+        typename std::remove_reference_t<decltype(list)>::value_type item;
+        if (!parseOne(&item, o)) return false;
+        list.push_back(std::move(item));
+        return true;
+      });
+    };
+    if (const auto found = v.find("extensionsRequired"); found != v.end() && found->is_array())
+      for (const nlohmann::json& name : *found)
+        model.extensionsRequired.push_back(name.is_string() ? name.get<std::string>() : "");
+    each("buffers",
+         [&](const nlohmann::json& o, size_t i) { return readBuffer(o, i, binary, bin); });
+    eachInto("bufferViews", model.bufferViews, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseBufferView(x, &err, o, false);
+    });
+    eachInto("accessors", model.accessors, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseAccessor(x, &err, o, false);
+    });
+    eachInto("meshes", model.meshes, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseMesh(x, &model, &err, o, false);
+    });
+    eachInto("nodes", model.nodes, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseNode(x, &err, o, false);
+    });
+    each("scenes", [&](const nlohmann::json& o, size_t) {
+      tinygltf::Scene scene;
+      tinygltf::ParseIntegerArrayProperty(&scene.nodes, &err, o, "nodes", false);
+      model.scenes.push_back(std::move(scene));
+      return true;
+    });
+    if (const auto found = v.find("scene"); found != v.end() && found->is_number_integer())
+      model.defaultScene = found->get<int>();
+    // A skin's joints only pose the mesh: drawn in its bind pose, a skin is counted, not read.
+    if (const auto found = v.find("skins"); found != v.end() && found->is_array())
+      model.skins.resize(found->size());
+    if (!colour_) return;  // without colour no material, texture or image is read
+    eachInto("materials", model.materials, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseMaterial(x, &err, o, false);
+    });
+    each("images", [&](const nlohmann::json& o, size_t i) {
+      // Where its bytes are; decoded when a texture drawn uses it (textureOf).
+      tinygltf::Image image;
+      const auto uri = o.find("uri"), view = o.find("bufferView");
+      if ((uri != o.end()) == (view != o.end()))
+        throwInputError(path() + ": image " + std::to_string(i) +
+                        ": has not one of a uri and a bufferView");
+      if (uri != o.end() && !uri->is_string())
+        throwInputError(path() + ": image " + std::to_string(i) + ": its uri is no string");
+      if (view != o.end() && !view->is_number_integer())
+        throwInputError(path() + ": image " + std::to_string(i) + ": its bufferView is no index");
+      if (uri != o.end()) image.uri = uri->get<std::string>();
+      // Confined side files are checked all at once, as buffers are, used or not.
+      if (!image.uri.empty() && !tinygltf::IsDataURI(image.uri))
+        resolveSideFile(tinygltf::dlib::urldecode(image.uri), folder_, under_,
+                        path() + ": image " + std::to_string(i));
+      if (view != o.end()) image.bufferView = view->get<int>();
+      model.images.push_back(std::move(image));
+      return true;
+    });
+    eachInto("textures", model.textures, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseTexture(x, &err, o, false, folder_);
+    });
+    eachInto("samplers", model.samplers, [&](auto* x, const nlohmann::json& o) {
+      return tinygltf::ParseSampler(x, &err, o, false);
+    });
+  }
+
+  // Buffer `i`: a GLB's BIN chunk (no uri), a data: URI decoded, or a file mapped.
+  bool readBuffer(const nlohmann::json& o, size_t i, bool binary, std::string_view bin) {
+    const std::string at = path() + ": buffer " + std::to_string(i);
+    const auto length = o.find("byteLength");
+    if (length == o.end() || !length->is_number_unsigned())
+      throwInputError(at + ": no byteLength (a count of bytes)");
+    const uint64_t byteLength = length->get<uint64_t>();
+    const auto uri = o.find("uri");
+    if (uri != o.end() && !uri->is_string()) throwInputError(at + ": its uri is no string");
+    gltf_.model.buffers.emplace_back();  // its bytes are gltf_.buffers[i]
+    if (uri == o.end()) {
+      if (!binary || bin.data() == nullptr)
+        throwInputError(at + ": no uri" + (binary ? ", and the GLB has no BIN chunk" : ""));
+      if (byteLength > bin.size())
+        throwInputError(at + ": its byteLength " + std::to_string(byteLength) +
+                        " is more than the GLB's BIN chunk of " + std::to_string(bin.size()) +
+                        " bytes");
+      gltf_.buffers.emplace_back(reinterpret_cast<const unsigned char*>(bin.data()), byteLength);
+      return true;
+    }
+    const std::string& name = uri->get_ref<const std::string&>();
+    if (tinygltf::IsDataURI(name)) {
+      std::string mime;
+      std::vector<unsigned char>& bytes = decodedBuffers_.emplace_back();
+      if (!tinygltf::DecodeDataURI(&bytes, mime, name, byteLength, true))
+        throwInputError(at + ": its data: URI is not base64 of its byteLength " +
+                        std::to_string(byteLength) + " bytes");
+      gltf_.buffers.emplace_back(bytes.data(), bytes.size());
+      return true;
+    }
+    const std::string file = resolveSideFile(tinygltf::dlib::urldecode(name), folder_, under_, at);
+    const int fd = openSideFile(file, under_, at);
+    struct stat info {};
+    ::fstat(fd, &info);
+    if (uint64_t(info.st_size) != byteLength) {
+      ::close(fd);
+      throwInputError(at + ": side file " + file + ": " + std::to_string(info.st_size) +
+                      " bytes, not its byteLength " + std::to_string(byteLength));
+    }
+    filesRead_.push_back(file);
+    try {
+      if (byteLength > 0) sideMappings_.emplace_back(fd, byteLength, file);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
+    ::close(fd);  // the mapping keeps a descriptor of its own
+    gltf_.buffers.emplace_back(byteLength > 0 ? sideMappings_.back().data() : nullptr, byteLength);
+    return true;
   }
 
   // An extension a file requires changes what its bytes mean (compressed buffers, instances,
   // textures in other containers): one this reader does not apply would give a silently wrong
-  // mesh, so it is refused. Material extensions leave the geometry and the base colour alone.
+  // mesh, so it is refused. Material extensions leave the geometry and the base colour alone,
+  // and lights draw nothing.
   void checkRequiredExtensions() const {
     static const std::set<std::string> applied = {"KHR_draco_mesh_compression",
-                                                  "KHR_mesh_quantization", "KHR_texture_transform"};
-    for (const std::string& name : model_.extensionsRequired) {
+                                                  "KHR_mesh_quantization", "KHR_texture_transform",
+                                                  "KHR_lights_punctual"};
+    for (const std::string& name : gltf_.model.extensionsRequired) {
       if (applied.count(name) || name.rfind("KHR_materials_", 0) == 0) continue;
       // Without colour no image is decoded: a texture container does not matter.
       const bool texture = name.rfind("KHR_texture_", 0) == 0 || name.rfind("EXT_texture_", 0) == 0;
@@ -432,129 +720,64 @@ class GltfTriangleStream final : public TriangleStream {
     }
   }
 
-  static bool skipImage(tinygltf::Image*, const int, std::string*, std::string*, int, int,
-                        const unsigned char*, int, void*) {
-    return true;
-  }
-  // An image's size is read before it is decoded: a few bytes can declare a huge picture.
-  static bool loadImage(tinygltf::Image* image, const int index, std::string* err,
-                        std::string* warn, int width, int height, const unsigned char* bytes,
-                        int size, void* user) {
-    int w = 0, h = 0, channels = 0;
-    if (stbi_info_from_memory(bytes, size, &w, &h, &channels) && !isTextureSize(w, h)) {
-      *err = "image " + std::to_string(index) + ": an image of " + std::to_string(w) + " x " +
-             std::to_string(h) + " texels is larger than a texture may be (" +
-             std::to_string(kMaxTextureSide) + " a side, " + std::to_string(kMaxTextureTexels) +
-             " in all)";
-      return false;
-    }
-    return tinygltf::LoadImageData(image, index, err, warn, width, height, bytes, size, user);
-  }
-  // Under --side-files-under, each buffer's and image's URI (as tinygltf
-  // decodes it) is resolved by the one check of side files, naming its index.
-  void checkSideFiles(std::string_view json, const std::string& folder) const {
-    if (files_.under.empty()) return;
-    const auto document = nlohmann::json::parse(json, nullptr, false);
-    if (!document.is_object()) return;  // tinygltf says what is wrong with it
-    for (const char* kind : {"buffers", "images"}) {
-      const auto found = document.find(kind);
-      if (found == document.end() || !found->is_array()) continue;
-      for (size_t i = 0; i < found->size(); ++i) {
-        const auto& item = (*found)[i];
-        if (!item.is_object() || !item.contains("uri") || !item["uri"].is_string()) continue;
-        const std::string uri = item["uri"];
-        if (tinygltf::IsDataURI(uri)) continue;
-        resolveSideFile(tinygltf::dlib::urldecode(uri), folder, files_.under,
-                        path() + ": " + std::string(kind).substr(0, std::strlen(kind) - 1) + " " +
-                            std::to_string(i));
-      }
-    }
-  }
-  // Buffers and images by URI: regular files only (tinygltf's own would wait
-  // on a FIFO forever). Under --side-files-under only those beneath it, so
-  // that tinygltf's look in the current folder finds nothing outside.
-  static bool fileExists(const std::string& path, void* files) {
-    const std::string& under = static_cast<const Files*>(files)->under;
-    return under.empty() ? ::access(path.c_str(), F_OK) == 0 : isSideFileUnder(path, under);
-  }
-  static bool readWholeFile(std::vector<unsigned char>* out, std::string* err,
-                            const std::string& path, void* files) {
-    Files& f = *static_cast<Files*>(files);
-    try {
-      out->clear();
-      // Checked as it is opened: a symlink or FIFO swapped in since fileExists is refused.
-      const int fd = openSideFile(path, f.under, path);
-      f.read.push_back(path);
-      try {
-        readDescriptorInChunks(
-            fd, path, [&](const char* data, size_t n) { out->insert(out->end(), data, data + n); });
-      } catch (...) {
-        ::close(fd);
-        throw;
-      }
-      ::close(fd);
-      return true;
-    } catch (const Error& e) {
-      *err = e.what();
-      return false;
-    }
-  }
-  static std::string keepPath(const std::string& path, void*) { return path; }
-  static bool refuseWrite(std::string* err, const std::string&, const std::vector<unsigned char>&,
-                          void*) {
-    *err = "a reader writes no file";
-    return false;
-  }
-  static Matrix identity() { return {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1}; }
   static std::string trim(std::string s) {
     while (!s.empty() && (s.back() == '\n' || s.back() == ' ')) s.pop_back();
+    std::replace(s.begin(), s.end(), '\n', ';');  // one line in a message
     return s;
   }
 
-  void visit(int index, const Matrix& parent, int depth) {
-    if (index < 0 || size_t(index) >= model_.nodes.size())
-      throwInputError(path() + ": node " + std::to_string(index) + " does not exist");
-    if (onPath_[size_t(index)])
-      throwInputError(path() + ": node " + std::to_string(index) + " lies on a cycle");
-    // A node of several parents (instancing, against the spec but written by exporters) is drawn
-    // once per path: n levels of two parents are 2^n paths, so the paths are counted.
-    if (++instances_ > kMaxInstances)
-      throwInputError(path() + ": node " + std::to_string(index) + ": more than " +
-                      std::to_string(kMaxInstances) +
-                      " node and primitive instances (nodes shared by several parents multiply)");
-    visited_[size_t(index)] = true;
-    if (depth > 64)
-      throwInputError(path() + ": node " + std::to_string(index) +
-                      ": nodes nested more than 64 deep");
-    const tinygltf::Node& node = model_.nodes[size_t(index)];
-    const Matrix m = multiply(parent, localMatrix(node));
-    if (node.mesh >= 0) {
-      if (size_t(node.mesh) >= model_.meshes.size())
-        throwInputError(path() + ": node " + std::to_string(index) + ": no mesh " +
-                        std::to_string(node.mesh));
-      const tinygltf::Mesh& mesh = model_.meshes[size_t(node.mesh)];
-      for (size_t p = 0; p < mesh.primitives.size(); ++p)
-        addDraw(mesh.primitives[p], m, node.mesh, int(p));
+  // The next part to draw from the walk; false at the end.
+  bool nextDraw() {
+    int mesh = 0, primitive = 0;
+    while (walk_->next(mesh, primitive, draw_.matrix, draw_.weights)) {
+      draw_.part = &parts_.at({mesh, primitive});
+      triangle_ = 0;
+      if (draw_.part->drawn) return true;
     }
-    onPath_[size_t(index)] = true;
-    for (int child : node.children) visit(child, m, depth + 1);
-    onPath_[size_t(index)] = false;
+    draw_.part = nullptr;
+    return false;
   }
 
-  void addDraw(const tinygltf::Primitive& primitive, const Matrix& m, int mesh, int index) {
-    if (++instances_ > kMaxInstances)
-      throwInputError(path() + ": mesh " + std::to_string(mesh) + ": more than " +
-                      std::to_string(kMaxInstances) +
-                      " node and primitive instances (nodes shared by several parents multiply)");
-    Draw d;
+  // Checks the morph weights a node gives its part's targets.
+  void checkDraw(const Part& part, const std::vector<double>* weights) const {
+    if (!part.drawn || weights->empty() || part.targets.empty()) return;
+    if (weights->size() != part.targets.size())
+      throwInputError(part.where + ": " + std::to_string(weights->size()) + " morph weights for " +
+                      std::to_string(part.targets.size()) + " morph targets");
+  }
+
+  // The mapped buffers' pages go back when they are more than the budget: the walk reads them
+  // again from the page cache if it needs them. And a file changed meanwhile is an error.
+  void releasePages() {
+    sinceRelease_ = 0;
+    if (mappedBytes_ > budget_) {
+      for (const FileMapping& m : sideMappings_)
+        ::madvise(const_cast<uint8_t*>(m.data()), m.size(), MADV_DONTNEED);
+      if (file_ && mapped_ && file_->size() > 0)
+        ::madvise(const_cast<char*>(file_->begin()), file_->size(), MADV_DONTNEED);
+    }
+    throwIfChanged();
+  }
+  void throwIfChanged() const {
+    for (const FileMapping& m : sideMappings_) m.throwIfChanged();
+    if (file_) file_->throwIfChanged();
+  }
+
+  // Mesh `mesh`'s primitive `index`, read the first time a node draws it.
+  const Part& partOf(int mesh, int index) {
+    const auto found = parts_.find({mesh, index});
+    if (found != parts_.end()) return found->second;
+    Part& d = parts_[{mesh, index}];
+    const tinygltf::Primitive& primitive =
+        gltf_.model.meshes[size_t(mesh)].primitives[size_t(index)];
     d.where = path() + ": mesh " + std::to_string(mesh) + " primitive " + std::to_string(index);
-    d.matrix = m;
     d.mode = primitive.mode < 0 ? TINYGLTF_MODE_TRIANGLES : primitive.mode;
     if (d.mode != TINYGLTF_MODE_TRIANGLES && d.mode != TINYGLTF_MODE_TRIANGLE_STRIP &&
         d.mode != TINYGLTF_MODE_TRIANGLE_FAN) {
       warnings_.push_back(d.where + ": points or lines (mode " + std::to_string(d.mode) +
                           ") have no surface; skipped");
-      return;
+      d.drawn = false;
+      return d;
     }
     const auto attribute = [&](const char* name) {
       const auto found = primitive.attributes.find(name);
@@ -562,22 +785,20 @@ class GltfTriangleStream final : public TriangleStream {
     };
     if (const auto draco = primitive.extensions.find("KHR_draco_mesh_compression");
         draco != primitive.extensions.end()) {
-      // Decoded once, however many nodes draw it.
-      auto& decoded = dracoOf_[{mesh, index}];
-      if (!decoded.first) {
-        decodeDraco(draco->second, d);
-        decoded = {d.decodedAttributes, d.decodedCorners};
-      }
-      useDraco(decoded.first, decoded.second, d);
+      if (!primitive.targets.empty())
+        throwInputError(d.where +
+                        ": morph targets of a KHR_draco_mesh_compression primitive are "
+                        "not supported");
+      decodeDraco(draco->second, d);
+      useDraco(d);
       if (colour_) addColour(primitive, attribute, d);
-      draws_.push_back(std::move(d));
-      return;
+      return d;
     }
     if (attribute("POSITION") < 0) throwInputError(d.where + ": no POSITION attribute");
-    d.positions = AccessorView(model_, attribute("POSITION"), d.where + " POSITION");
+    d.positions = AccessorView(gltf_, attribute("POSITION"), d.where + " POSITION");
     if (d.positions.components() != 3) throwInputError(d.where + ": POSITION is not a VEC3");
     if (primitive.indices >= 0) {
-      d.indices = AccessorView(model_, primitive.indices, d.where + " indices");
+      d.indices = AccessorView(gltf_, primitive.indices, d.where + " indices");
       // Anything else (floats, signed values) converts to no index, or to one C++ leaves undefined.
       const int type = d.indices.componentType();
       if (d.indices.components() != 1 || (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
@@ -587,14 +808,23 @@ class GltfTriangleStream final : public TriangleStream {
                         ": indices must be SCALAR unsigned bytes, shorts or ints");
       d.indexed = true;
     }
+    // Morph targets: POSITION plus each target's displacement times its weight.
+    for (size_t t = 0; t < primitive.targets.size(); ++t) {
+      AccessorView& target = d.targets.emplace_back();
+      const auto found = primitive.targets[t].find("POSITION");
+      if (found == primitive.targets[t].end()) continue;  // it moves no position
+      const std::string at = d.where + " morph target " + std::to_string(t) + " POSITION";
+      target = AccessorView(gltf_, found->second, at);
+      if (target.components() != 3 || target.count() != d.positions.count())
+        throwInputError(at + ": not one VEC3 per vertex");
+    }
     if (colour_) addColour(primitive, attribute, d);
-    draws_.push_back(std::move(d));
+    return d;
   }
-
   // The view of attribute `name`: decoded from Draco, or the primitive's accessor; false without
   // it.
   template <typename Attribute>
-  bool viewOf(const Attribute& attribute, const Draw& d, const std::string& name,
+  bool viewOf(const Attribute& attribute, const Part& d, const std::string& name,
               AccessorView& view) const {
     if (d.decodedAttributes) {
       const auto found = d.decodedAttributes->find(name);
@@ -605,19 +835,19 @@ class GltfTriangleStream final : public TriangleStream {
       return true;
     }
     if (attribute(name.c_str()) < 0) return false;
-    view = AccessorView(model_, attribute(name.c_str()), d.where + " " + name);
+    view = AccessorView(gltf_, attribute(name.c_str()), d.where + " " + name);
     return true;
   }
 
   // KHR_draco_mesh_compression: the primitive's bufferView decoded, its attributes by their Draco
   // ids.
-  void decodeDraco(const tinygltf::Value& extension, Draw& d) {
+  void decodeDraco(const tinygltf::Value& extension, Part& d) {
     const std::string at = d.where + ": KHR_draco_mesh_compression";
     const tinygltf::Value& viewIndex = extension.Get("bufferView");
     const tinygltf::Value& ids = extension.Get("attributes");
     if (!viewIndex.IsInt() || !ids.IsObject())
       throwInputError(at + ": no bufferView or attributes");
-    const std::span<const unsigned char> bytes = viewBytes(model_, viewIndex.GetNumberAsInt(), at);
+    const std::span<const unsigned char> bytes = viewBytes(gltf_, viewIndex.GetNumberAsInt(), at);
     draco::DecoderBuffer buffer;
     buffer.Init(reinterpret_cast<const char*>(bytes.data()), bytes.size());
     draco::Decoder decoder;
@@ -647,10 +877,7 @@ class GltfTriangleStream final : public TriangleStream {
         d.decodedCorners->push_back(mesh->face(draco::FaceIndex(f))[k].value());
   }
 
-  void useDraco(std::shared_ptr<std::map<std::string, std::vector<float>>> attributes,
-                std::shared_ptr<std::vector<uint32_t>> corners, Draw& d) const {
-    d.decodedAttributes = std::move(attributes);
-    d.decodedCorners = std::move(corners);
+  void useDraco(Part& d) const {
     const std::vector<float>& positions = d.decodedAttributes->at("POSITION");
     d.positions = AccessorView(positions.data(), positions.size() / 3, 3);
     d.indices = AccessorView(d.decodedCorners->data(), d.decodedCorners->size());
@@ -659,7 +886,7 @@ class GltfTriangleStream final : public TriangleStream {
   }
 
   template <typename Attribute>
-  void addColour(const tinygltf::Primitive& primitive, const Attribute& attribute, Draw& d) {
+  void addColour(const tinygltf::Primitive& primitive, const Attribute& attribute, Part& d) {
     if (viewOf(attribute, d, "COLOR_0", d.colours)) {
       if (d.colours.components() < 3)
         throwInputError(d.where + ": COLOR_0 is neither a VEC3 nor a VEC4");
@@ -669,10 +896,10 @@ class GltfTriangleStream final : public TriangleStream {
       d.hasColours = d.coloured = true;
     }
     if (primitive.material >= 0) {
-      if (size_t(primitive.material) >= model_.materials.size())
+      if (size_t(primitive.material) >= gltf_.model.materials.size())
         throwInputError(d.where + ": no material " + std::to_string(primitive.material));
       const tinygltf::PbrMetallicRoughness& pbr =
-          model_.materials[size_t(primitive.material)].pbrMetallicRoughness;
+          gltf_.model.materials[size_t(primitive.material)].pbrMetallicRoughness;
       for (size_t k = 0; k < 3 && k < pbr.baseColorFactor.size(); ++k)
         d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
       d.coloured = true;
@@ -695,7 +922,7 @@ class GltfTriangleStream final : public TriangleStream {
   // KHR_texture_transform: uv' = T * R * S * uv, and its texCoord. R turns counter-clockwise in
   // glTF's v-down space: the matrix Khronos' TextureTransformTest and Blender's and Babylon's
   // readers agree on, not the README's listing (glTF issue 1563).
-  void readTextureTransform(const tinygltf::Value& ext, Draw& d, int& texCoord) const {
+  void readTextureTransform(const tinygltf::Value& ext, Part& d, int& texCoord) const {
     const std::string at = d.where + ": KHR_texture_transform";
     auto number = [&](const tinygltf::Value& v, double otherwise) {
       if (!v.IsNumber() && !v.IsInt()) return otherwise;
@@ -717,30 +944,20 @@ class GltfTriangleStream final : public TriangleStream {
   int32_t textureOf(int index, const std::string& where) {
     if (const auto found = textureIndex_.find(index); found != textureIndex_.end())
       return found->second;
-    if (size_t(index) >= model_.textures.size())
+    if (size_t(index) >= gltf_.model.textures.size())
       throwInputError(where + ": no texture " + std::to_string(index));
-    const tinygltf::Texture& t = model_.textures[size_t(index)];
+    const tinygltf::Texture& t = gltf_.model.textures[size_t(index)];
     const std::string at =
         path() + ": texture " + std::to_string(index) + " (image " + std::to_string(t.source) + ")";
-    if (t.source < 0 || size_t(t.source) >= model_.images.size())
+    if (t.source < 0 || size_t(t.source) >= gltf_.model.images.size())
       throwInputError(at + ": no such image");
-    const tinygltf::Image& image = model_.images[size_t(t.source)];
-    if (image.width <= 0 || image.height <= 0 || image.component < 3 ||
-        (image.bits != 8 && image.bits != 16) ||
-        image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
-                                  size_t(image.bits / 8))
-      // tinygltf only warns of an image it could not read: its words say why (a missing file).
-      throwInputError(
-          at +
-          (image.uri.empty() || image.uri.starts_with("data:") ? std::string() : " " + image.uri) +
-          ": the image could not be read or decoded" +
-          (loadWarning_.empty() ? "" : " (" + loadWarning_ + ")"));
+    const tinygltf::Image image = decodeImage(t.source, at);
     TextureRef ref;
     ref.path = image.uri.empty() ? path() : image.uri;
     ref.place = at;
-    if (t.sampler >= 0 && size_t(t.sampler) < model_.samplers.size())
-      ref.wrapU = wrapOf(model_.samplers[size_t(t.sampler)].wrapS),
-      ref.wrapV = wrapOf(model_.samplers[size_t(t.sampler)].wrapT);
+    if (t.sampler >= 0 && size_t(t.sampler) < gltf_.model.samplers.size())
+      ref.wrapU = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapS),
+      ref.wrapV = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapT);
     auto rgb = std::make_shared<std::vector<float>>(size_t(image.width) * size_t(image.height) * 3);
     const size_t texels = size_t(image.width) * size_t(image.height);
     for (size_t i = 0; i < texels; ++i)
@@ -758,7 +975,8 @@ class GltfTriangleStream final : public TriangleStream {
     return textureIndex_[index] = int32_t(textures_.size() - 1);
   }
 
-  void emit(const Draw& d, uint64_t t, std::vector<Triangle>& out) {
+  void emit(const Draw& draw, uint64_t t, std::vector<Triangle>& out) {
+    const Part& d = *draw.part;
     uint64_t corner[3];
     if (d.mode == TINYGLTF_MODE_TRIANGLES)
       corner[0] = 3 * t, corner[1] = 3 * t + 1, corner[2] = 3 * t + 2;
@@ -778,8 +996,13 @@ class GltfTriangleStream final : public TriangleStream {
                         std::to_string(vertex[k]) + " out of range (" +
                         std::to_string(d.positions.count()) + " vertices)");
       }
-      tri.v[k] = transform(d.matrix, {d.positions.get(vertex[k], 0), d.positions.get(vertex[k], 1),
-                                      d.positions.get(vertex[k], 2)});
+      Point3 p{d.positions.get(vertex[k], 0), d.positions.get(vertex[k], 1),
+               d.positions.get(vertex[k], 2)};
+      for (size_t m = 0; m < d.targets.size() && m < draw.weights->size(); ++m)
+        if (d.targets[m].count() > 0 && (*draw.weights)[m] != 0)
+          for (int c = 0; c < 3; ++c)
+            p[size_t(c)] += (*draw.weights)[m] * d.targets[m].get(vertex[k], c);
+      tri.v[k] = transform(draw.matrix, p);
     }
     if (!isFinite(tri)) {
       if (skipBad_) return void(++skipped_);
@@ -812,32 +1035,90 @@ class GltfTriangleStream final : public TriangleStream {
     colours_.push_back(s);
   }
 
-  tinygltf::Model model_;
-  static constexpr uint64_t kMaxInstances = uint64_t{1} << 20;
-  uint64_t instances_ = 0;     // nodes visited and primitives drawn, each once per path
-  std::vector<bool> visited_;  // per node: reached at least once
-  std::string loadWarning_;    // tinygltf's
-  std::vector<bool> onPath_;   // per node: on the path being walked
+  // Image `index` decoded (stb_image through tinygltf's LoadImageData, as tinygltf would): from
+  // its buffer view, its data: URI, or its file, mapped. Its size is read before it is decoded:
+  // a few bytes can declare a huge picture.
+  tinygltf::Image decodeImage(int index, const std::string& at) {
+    tinygltf::Image image = gltf_.model.images[size_t(index)];
+    std::span<const unsigned char> bytes;
+    std::vector<unsigned char> decoded;
+    FileMapping mapping;
+    if (image.bufferView >= 0) {
+      bytes = viewBytes(gltf_, image.bufferView, at);
+    } else if (tinygltf::IsDataURI(image.uri)) {
+      std::string mime;
+      if (!tinygltf::DecodeDataURI(&decoded, mime, image.uri, 0, false))
+        throwInputError(at + ": its data: URI is not base64");
+      bytes = decoded;
+      image.uri.clear();  // the texture is the glTF's own
+    } else {
+      const std::string file =
+          resolveSideFile(tinygltf::dlib::urldecode(image.uri), folder_, under_, at);
+      int fd = -1;
+      try {
+        fd = openSideFile(file, under_, at);
+      } catch (const Error& e) {  // missing, or no regular file
+        throwInputError(at + " " + image.uri + ": the image could not be read or decoded (" +
+                        e.what() + ")");
+      }
+      struct stat info {};
+      ::fstat(fd, &info);
+      try {
+        if (info.st_size > 0) mapping = FileMapping(fd, uint64_t(info.st_size), file);
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      ::close(fd);
+      filesRead_.push_back(file);
+      bytes = {mapping.data(), mapping.size()};
+    }
+    if (bytes.size() > size_t(std::numeric_limits<int>::max()))
+      throwInputError(at + ": an image of " + std::to_string(bytes.size()) +
+                      " bytes (stb_image reads at most 2 GiB)");
+    const int size = int(bytes.size());
+    int w = 0, h = 0, channels = 0;
+    if (stbi_info_from_memory(bytes.data(), size, &w, &h, &channels) && !isTextureSize(w, h))
+      throwInputError(at + ": an image of " + std::to_string(w) + " x " + std::to_string(h) +
+                      " texels is larger than a texture may be (" +
+                      std::to_string(kMaxTextureSide) + " a side, " +
+                      std::to_string(kMaxTextureTexels) + " in all)");
+    std::string err, warn;
+    const bool ok = size > 0 && tinygltf::LoadImageData(&image, index, &err, &warn, 0, 0,
+                                                        bytes.data(), size, nullptr);
+    mapping.throwIfChanged();
+    if (!ok || image.width <= 0 || image.height <= 0 || image.component < 3 ||
+        (image.bits != 8 && image.bits != 16) ||
+        image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
+                                  size_t(image.bits / 8))
+      throwInputError(at + (image.uri.empty() ? std::string() : " " + image.uri) +
+                      ": the image could not be read or decoded" +
+                      (err.empty() ? "" : " (" + trim(err) + ")"));
+    return image;
+  }
+
   bool colour_, skipBad_;
-  // What tinygltf's file callbacks read and write: where side files must lie
-  // (ReadOptions::sideFilesUnder), and the buffers and images read.
-  struct Files {
-    std::string under;
-    std::vector<std::string> read;
-  } files_;
-  bool anyColour_ = false;
-  std::vector<Draw> draws_;
-  size_t draw_ = 0;
+  std::string under_;   // ReadOptions::sideFilesUnder: where side files must lie
+  uint64_t budget_;     // bytes: the most JSON parsed, and of buffers kept mapped resident
+  std::string folder_;  // what the file's URIs are relative to
+  std::unique_ptr<MappedFile> file_;       // the .glb (its BIN chunk), or the .gltf while parsed
+  bool mapped_ = false;                    // file_ is a mapping, not bytes in memory (the fuzzer's)
+  std::vector<FileMapping> sideMappings_;  // the .bin buffers
+  std::vector<std::vector<unsigned char>> decodedBuffers_;  // the data: URIs
+  uint64_t mappedBytes_ = 0;
+  uint64_t sinceRelease_ = 0;
+  Gltf gltf_;
+  std::vector<std::string> filesRead_;         // the buffers and images read, as opened
+  std::map<std::pair<int, int>, Part> parts_;  // by mesh and primitive
+  std::unique_ptr<SceneWalk> walk_;
+  Draw draw_;
   uint64_t triangle_ = 0;
+  bool anyColour_ = false;
   uint64_t skipped_ = 0;
   std::vector<std::string> warnings_;
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;
-  std::map<std::pair<int, int>,
-           std::pair<std::shared_ptr<std::map<std::string, std::vector<float>>>,
-                     std::shared_ptr<std::vector<uint32_t>>>>
-      dracoOf_;  // by mesh and primitive
 };
 
 }  // namespace

@@ -123,10 +123,14 @@ TEST(SideFiles, GltfNamesItsBufferAndImage) {
             gltf +
                 ": image 0: side file /etc/hostname: absolute (side files are confined to a "
                 "folder)");
+  // Without colour no image is read, listed or checked: the glTF does not need them.
+  ReadOptions noColour = confinedTo(f.inside);
+  noColour.colour = false;
+  EXPECT_EQ(streamError(gltf, noColour), "");
 }
 
-// tinygltf looks for a file missing beside the glTF in the current folder
-// too: confined, it finds nothing there.
+// A buffer missing beside the glTF is missing: the current folder (where
+// tinygltf looked too) is no place of its side files, confined or not.
 TEST(SideFiles, GltfLooksInNoOtherFolder) {
   Folders f;
   const std::string gltf = f.inside + "/m.gltf";
@@ -137,8 +141,9 @@ TEST(SideFiles, GltfLooksInNoOtherFolder) {
   const std::string confined = streamError(gltf, confinedTo(f.inside));
   const std::string open = streamError(gltf, confinedTo(""));
   fs::current_path(before);
-  EXPECT_NE(confined.find("File not found"), std::string::npos) << confined;
-  EXPECT_EQ(open.find("File not found"), std::string::npos) << open;
+  EXPECT_EQ(confined, gltf + ": buffer 0: side file " + gltf.substr(0, gltf.size() - 6) +
+                          "secret.mtl: No such file or directory");
+  EXPECT_EQ(open, confined);
 }
 
 }  // namespace svodag

@@ -179,9 +179,8 @@ TEST(TriangleStream, ColourSideFilesAreEveryFileTheColourReads) {
             (Names{"Avocado.bin", "Avocado_baseColor_1024.png"}));
   EXPECT_EQ(sideFiles("Avocado_lite.ply", true), Names{});
   EXPECT_EQ(sideFiles("Avocado_lite.obj", false), Names{});
-  // Its triangles' buffer, and the image that tinygltf reads even when it decodes none.
-  EXPECT_EQ(sideFiles("Avocado_lite.gltf", false),
-            (Names{"Avocado.bin", "Avocado_baseColor_1024.png"}));
+  // Without colour its triangles' buffer alone: no image is read.
+  EXPECT_EQ(sideFiles("Avocado_lite.gltf", false), (Names{"Avocado.bin"}));
 }
 
 }  // namespace svodag
