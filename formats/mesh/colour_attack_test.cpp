@@ -3,10 +3,14 @@
 // colour, images that are no files or too large. Each case an error naming
 // the file and the place, never a crash, a hang or a wrong read.
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <cstring>
+#include <fstream>
 #include <limits>
 
+#include "formats/file_mapping.h"
 #include "formats/mesh/mesh_test_support.h"
 
 #define STB_IMAGE_WRITE_IMPLEMENTATION
@@ -455,6 +459,232 @@ TEST(MtlAttack, ALibraryOrImageSpelledManyWaysIsReadOnce) {
   EXPECT_EQ(colours[0].texture, 0);
   EXPECT_EQ(colours[1].texture, 0);
   std::filesystem::remove_all(folder);
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+using namespace test;
+
+namespace {
+
+// A .glb of `json` (padded) and, unless `bin` is empty, a BIN chunk of `bin`.
+std::string glbOf(std::string json, const std::string& bin) {
+  json.resize((json.size() + 3) / 4 * 4, ' ');
+  std::string chunks;
+  auto word = [&](uint32_t w) { chunks.append(reinterpret_cast<const char*>(&w), 4); };
+  word(uint32_t(json.size())), word(0x4E4F534Au), chunks += json;
+  if (!bin.empty()) word(uint32_t(bin.size())), word(0x004E4942u), chunks += bin;
+  std::string glb = "glTF";
+  for (uint32_t w : {2u, uint32_t(12 + chunks.size())})
+    glb.append(reinterpret_cast<const char*>(&w), 4);
+  return glb + chunks;
+}
+
+// kOneMesh's glTF JSON with its buffer in a GLB's BIN chunk.
+std::string oneMeshGlbJson(size_t byteLength) {
+  return R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh +
+         R"(,"buffers":[{"byteLength":)" + std::to_string(byteLength) + "}]}";
+}
+
+// Bytes now resident in this process (/proc/self/statm), not its peak.
+uint64_t residentBytes() {
+  std::ifstream statm("/proc/self/statm");
+  uint64_t size = 0, resident = 0;
+  statm >> size >> resident;
+  return resident * uint64_t(::sysconf(_SC_PAGESIZE));
+}
+
+}  // namespace
+
+TEST(GltfAttack, AGlbWhoseLengthsLieIsRefusedByName) {
+  const std::string good = glbOf(oneMeshGlbJson(36), kTriangle);
+  EXPECT_EQ(streamAll(writeFile("good.glb", good)).size(), 1u);
+  std::string longer = good;  // the header's length past the file
+  const uint32_t huge = 1u << 30;
+  std::memcpy(longer.data() + 8, &huge, 4);
+  std::string path = writeFile("length.glb", longer);
+  EXPECT_EQ(streamError(path), path +
+                                   ": the GLB header's length 1073741824 is not that of the "
+                                   "file (" +
+                                   std::to_string(good.size()) + " bytes)");
+  std::string json = good;  // the JSON chunk past the GLB
+  std::memcpy(json.data() + 12, &huge, 4);
+  path = writeFile("json.glb", json);
+  EXPECT_EQ(streamError(path), path + ": the GLB's first chunk is no JSON chunk within its " +
+                                   std::to_string(good.size()) + " bytes");
+  std::string bin = good;  // the BIN chunk past the GLB
+  const size_t binAt = good.size() - 36 - 8;
+  std::memcpy(bin.data() + binAt, &huge, 4);
+  path = writeFile("bin.glb", bin);
+  EXPECT_EQ(streamError(path), path + ": the GLB's BIN chunk of 1073741824 bytes runs past its " +
+                                   std::to_string(good.size()) + " bytes");
+  // A buffer longer than the BIN chunk, and one with no BIN chunk at all.
+  path = writeFile("buffer.glb", glbOf(oneMeshGlbJson(40), kTriangle));
+  EXPECT_EQ(streamError(path), path +
+                                   ": buffer 0: its byteLength 40 is more than the GLB's BIN "
+                                   "chunk of 36 bytes");
+  path = writeFile("nobin.glb", glbOf(oneMeshGlbJson(36), ""));
+  EXPECT_EQ(streamError(path), path + ": buffer 0: no uri, and the GLB has no BIN chunk");
+}
+
+TEST(GltfAttack, AnImageBufferViewOutsideItsBufferIsRefused) {
+  // tinygltf decoded an image's buffer view without checking it against its buffer: a read of
+  // whatever lay past the buffer's end.
+  const std::string e = error(
+      "image-view.gltf",
+      gltfOf(
+          kTriangle + floats({0, 0, 1, 0, 0, 1}),
+          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+          R"("textures":[{"source":0}],"images":[{"bufferView":2,"mimeType":"image/png"}],)"
+          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
+          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+          R"({"buffer":0,"byteOffset":36,"byteLength":24},)"
+          R"({"buffer":0,"byteOffset":40,"byteLength":100000}])"));
+  EXPECT_EQ(e, tempPath("image-view.gltf") +
+                   ": texture 0 (image 0): buffer view 2 lies outside its buffer");
+}
+
+TEST(GltfAttack, AJsonLargerThanTheMemoryBudgetIsRefusedBeforeItIsParsed) {
+  ReadOptions small;
+  small.vertexMemoryBudget = 1;  // the floor: 1 MiB of JSON
+  const std::string big = gltfOf(kTriangle, R"("extras":")" + std::string(1 << 20, 'x') +
+                                                R"(","scenes":[{"nodes":[0]}],)"
+                                                R"("nodes":[{"mesh":0}],)" +
+                                                kOneMesh);
+  const std::string path = writeFile("big.gltf", big);
+  EXPECT_EQ(streamError(path, small),
+            path + ": its JSON is " + std::to_string(big.size()) +
+                " bytes, more than the 1048576 a glTF's JSON may have under this memory budget (a "
+                "quarter of --memory; buffers belong in .bin files or the GLB's BIN chunk, which "
+                "are mapped)");
+  EXPECT_EQ(streamError(path), "");  // under the default budget it reads
+}
+
+TEST(GltfAttack, ANodeSharedByEveryLevelCostsNoMemoryPerInstance) {
+  // 19 levels, each node both children of the one above: 2^19 - 1 paths, each drawing the mesh.
+  std::string nodes;
+  for (int level = 0; level < 19; ++level)
+    nodes += std::string(level ? "," : "") + R"({"mesh":0)" +
+             (level < 18 ? R"(,"children":[)" + std::to_string(level + 1) + "," +
+                               std::to_string(level + 1) + "]"
+                         : "") +
+             "}";
+  const std::string path = writeFile(
+      "shared-levels.gltf",
+      gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
+  const uint64_t before = residentBytes();
+  auto stream = openTriangleStream(path);
+  // Listed, the 524 287 instances held about 240 MB.
+  EXPECT_LT(residentBytes() - std::min(before, residentBytes()), uint64_t{32} << 20);
+  std::vector<Triangle> part;
+  uint64_t triangles = 0;
+  while (stream->next(part, 4096) > 0) triangles += part.size();
+  EXPECT_EQ(triangles, (uint64_t{1} << 19) - 1);
+}
+
+TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
+  const std::string path = writeFile("shrinks.glb", glbOf(oneMeshGlbJson(36), kTriangle));
+  auto stream = openTriangleStream(path);
+  ASSERT_EQ(::truncate(path.c_str(), 20), 0);  // the BIN chunk gone
+  std::vector<Triangle> part;
+  try {
+    while (stream->next(part, 4) > 0) {
+    }
+    ADD_FAILURE() << "read a file that shrank";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_EQ(std::string(e.what()), fileChangedMessage(path));
+  }
+}
+
+TEST(GltfAttack, SparseIndicesThatDoNotIncreaseAreRefused) {
+  // Two sparse elements, both index 1: the spec has them strictly increasing.
+  const std::string bytes =
+      kTriangle + std::string("\1\0\0\0\1\0\0\0", 8) + floats({0, 0, 7, 0, 0, 8});
+  const std::string path = writeFile(
+      "sparse-repeat.gltf",
+      gltfOf(bytes, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                    R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3",)"
+                    R"("sparse":{"count":2,"indices":{"bufferView":1,"componentType":5125},)"
+                    R"("values":{"bufferView":2}}}],)"
+                    R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                    R"({"buffer":0,"byteOffset":36,"byteLength":8},)"
+                    R"({"buffer":0,"byteOffset":44,"byteLength":24}])"));
+  EXPECT_EQ(streamError(path), path +
+                                   ": mesh 0 primitive 0 POSITION: accessor 0: sparse index 1 is "
+                                   "1, not above the one before it");
+}
+
+// Scope: what a user's glTF may hold beyond triangles.
+
+TEST(GltfScope, MorphTargetsApplyTheirWeights) {
+  // One target moving every vertex by (0, 0, 1); the mesh's default weight 0.5, or the node's.
+  const std::string bytes = kTriangle + floats({0, 0, 1, 0, 0, 1, 0, 0, 1});
+  auto morphed = [&](const std::string& name, const std::string& node, const std::string& mesh) {
+    return writeFile(
+        name,
+        gltfOf(bytes,
+               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0)" + node +
+                   "}],"
+                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},)"
+                   R"("targets":[{"POSITION":1}]}])" +
+                   mesh +
+                   "}],"
+                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
+                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+  };
+  std::vector<Triangle> t = streamAll(morphed("morph.gltf", "", R"(,"weights":[0.5])"));
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0.5}));
+  t = streamAll(morphed("morph-node.gltf", R"(,"weights":[2])", R"(,"weights":[0.5])"));
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].v[2], (Point3{0, 1, 2}));
+  t = streamAll(morphed("morph-none.gltf", "", ""));  // no weights: all zero
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].v[2], (Point3{0, 1, 0}));
+  const std::string path = morphed("morph-count.gltf", "", R"(,"weights":[0.5,1])");
+  EXPECT_EQ(streamError(path), path + ": mesh 0 primitive 0: 2 morph weights for 1 morph targets");
+}
+
+TEST(GltfScope, ASkinnedMeshIsDrawnInItsBindPose) {
+  // The skinned mesh node's own translation is ignored (the spec's node rules); its joint
+  // moves nothing.
+  const std::string path = writeFile(
+      "skinned.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0,1]}],)"
+                                        R"("nodes":[{"mesh":0,"skin":0,"translation":[5,0,0]},)"
+                                        R"({"translation":[0,3,0]}],"skins":[{"joints":[1]}],)" +
+                                            kOneMesh));
+  const std::vector<Triangle> t = streamAll(path);
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0}));
+  const std::string noSkin = writeFile(
+      "no-skin.gltf",
+      gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0,"skin":3}],)" + kOneMesh));
+  EXPECT_EQ(streamError(noSkin), noSkin + ": node 0: no skin 3");
+}
+
+TEST(GltfScope, CamerasAndLightsAreIgnored) {
+  const std::string path = writeFile(
+      "lit.gltf",
+      gltfOf(
+          kTriangle,
+          R"("extensionsUsed":["KHR_lights_punctual"],"extensionsRequired":["KHR_lights_punctual"],)"
+          R"("extensions":{"KHR_lights_punctual":{"lights":[{"type":"point"}]}},)"
+          R"("cameras":[{"type":"perspective","perspective":{"yfov":1,"znear":0.1}}],)"
+          R"("scenes":[{"nodes":[0,1]}],"nodes":[{"mesh":0,"camera":0},)"
+          R"({"extensions":{"KHR_lights_punctual":{"light":0}}}],)" +
+              kOneMesh));
+  const std::vector<Triangle> t = streamAll(path, withColour());
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0}));
 }
 
 }  // namespace svodag
