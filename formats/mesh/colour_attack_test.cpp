@@ -339,20 +339,31 @@ TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
           << "corner " << k << " axis " << a;
 }
 
-TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
-  // Lantern.gltf without its Lantern_baseColor.png: "could not be decoded" named no file.
-  const std::string e = error(
-      "missing.gltf",
-      gltfOf(
-          kTriangle + floats({0, 0, 1, 0, 0, 1}),
-          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
-          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
-          R"("textures":[{"source":0}],"images":[{"uri":"gone.png"}],)"
+namespace {
+
+// kTriangle with texture coordinates, textured by `image` (a JSON object); `views` adds buffer
+// views after the two of its accessors.
+std::string texturedTriangle(const std::string& image, const std::string& views) {
+  return gltfOf(
+      kTriangle + floats({0, 0, 1, 0, 0, 1}),
+      R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
+      R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+      R"("textures":[{"source":0}],"images":[)" +
+          image +
+          "],"
           R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
           R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
           R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-          R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+          R"({"buffer":0,"byteOffset":36,"byteLength":24})" +
+          views + "]");
+}
+
+}  // namespace
+
+TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
+  // Lantern.gltf without its Lantern_baseColor.png: "could not be decoded" named no file.
+  const std::string e = error("missing.gltf", texturedTriangle(R"({"uri":"gone.png"})", ""));
   EXPECT_EQ(e.rfind(tempPath("missing.gltf") +
                         ": texture 0 (image 0) gone.png: the image could not be read or decoded (",
                     0),
@@ -533,18 +544,8 @@ TEST(GltfAttack, AnImageBufferViewOutsideItsBufferIsRefused) {
   // tinygltf decoded an image's buffer view without checking it against its buffer: a read of
   // whatever lay past the buffer's end.
   const std::string e = error(
-      "image-view.gltf",
-      gltfOf(
-          kTriangle + floats({0, 0, 1, 0, 0, 1}),
-          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
-          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
-          R"("textures":[{"source":0}],"images":[{"bufferView":2,"mimeType":"image/png"}],)"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
-          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-          R"({"buffer":0,"byteOffset":36,"byteLength":24},)"
-          R"({"buffer":0,"byteOffset":40,"byteLength":100000}])"));
+      "image-view.gltf", texturedTriangle(R"({"bufferView":2,"mimeType":"image/png"})",
+                                          R"(,{"buffer":0,"byteOffset":40,"byteLength":100000})"));
   EXPECT_EQ(e, tempPath("image-view.gltf") +
                    ": texture 0 (image 0): buffer view 2 lies outside its buffer");
 }
