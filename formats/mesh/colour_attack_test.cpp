@@ -603,6 +603,28 @@ TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
   }
 }
 
+TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
+  // 17 000 buffers of one .bin: mapped each, they used up the 16 384 mappings a process may
+  // hold (and a descriptor each).
+  writeFile("one.bin", kTriangle);
+  std::string buffers;
+  for (int i = 0; i < 17000; ++i)
+    buffers +=
+        std::string(i ? "," : "") + R"({"byteLength":36,"uri":")" + tempPrefix() + R"(one.bin"})";
+  const std::string path =
+      writeFile("many-buffers.gltf",
+                R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+                R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+                R"("bufferViews":[{"buffer":16999,"byteOffset":0,"byteLength":36}],"buffers":[)" +
+                    buffers + "]}");
+  auto stream = openTriangleStream(path);
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(part[0].v[1], (Point3{1, 0, 0}));
+  EXPECT_EQ(stream->filesRead(), std::vector<std::string>{tempPath("one.bin")});
+}
+
 TEST(GltfAttack, SparseIndicesThatDoNotIncreaseAreRefused) {
   // Two sparse elements, both index 1: the spec has them strictly increasing.
   const std::string bytes =

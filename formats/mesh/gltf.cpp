@@ -680,23 +680,29 @@ class GltfTriangleStream final : public TriangleStream {
       return true;
     }
     const std::string file = resolveSideFile(tinygltf::dlib::urldecode(name), folder_, under_, at);
-    const int fd = openSideFile(file, under_, at);
-    struct stat info {};
-    ::fstat(fd, &info);
-    if (uint64_t(info.st_size) != byteLength) {
-      ::close(fd);
-      throwInputError(at + ": side file " + file + ": " + std::to_string(info.st_size) +
+    // Each file mapped once, however many buffers name it: a mapping is a descriptor and one of
+    // FileMapping's slots, which thousands of buffers of one .bin would use up.
+    auto mapped = mappingOf_.find(file);
+    if (mapped == mappingOf_.end()) {
+      const int fd = openSideFile(file, under_, at);
+      struct stat info {};
+      ::fstat(fd, &info);
+      try {
+        sideMappings_.push_back(info.st_size > 0 ? FileMapping(fd, uint64_t(info.st_size), file)
+                                                 : FileMapping());
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      ::close(fd);  // the mapping keeps a descriptor of its own
+      filesRead_.push_back(file);
+      mapped = mappingOf_.emplace(file, sideMappings_.size() - 1).first;
+    }
+    const FileMapping& mapping = sideMappings_[mapped->second];
+    if (mapping.size() != byteLength)
+      throwInputError(at + ": side file " + file + ": " + std::to_string(mapping.size()) +
                       " bytes, not its byteLength " + std::to_string(byteLength));
-    }
-    filesRead_.push_back(file);
-    try {
-      if (byteLength > 0) sideMappings_.emplace_back(fd, byteLength, file);
-    } catch (...) {
-      ::close(fd);
-      throw;
-    }
-    ::close(fd);  // the mapping keeps a descriptor of its own
-    gltf_.buffers.emplace_back(byteLength > 0 ? sideMappings_.back().data() : nullptr, byteLength);
+    gltf_.buffers.emplace_back(mapping.data(), byteLength);
     return true;
   }
 
@@ -1103,7 +1109,8 @@ class GltfTriangleStream final : public TriangleStream {
   std::string folder_;  // what the file's URIs are relative to
   std::unique_ptr<MappedFile> file_;       // the .glb (its BIN chunk), or the .gltf while parsed
   bool mapped_ = false;                    // file_ is a mapping, not bytes in memory (the fuzzer's)
-  std::vector<FileMapping> sideMappings_;  // the .bin buffers
+  std::vector<FileMapping> sideMappings_;  // the .bin buffers' files
+  std::map<std::string, size_t> mappingOf_;                 // by path: its index in sideMappings_
   std::vector<std::vector<unsigned char>> decodedBuffers_;  // the data: URIs
   uint64_t mappedBytes_ = 0;
   uint64_t sinceRelease_ = 0;
