@@ -566,6 +566,34 @@ TEST(GltfAttack, AJsonLargerThanTheMemoryBudgetIsRefusedBeforeItIsParsed) {
   EXPECT_EQ(streamError(path), "");  // under the default budget it reads
 }
 
+TEST(GltfAttack, AJsonOfManySmallValuesIsBoundedByWhatTheyTakeInMemory) {
+  // Text under the limit that takes 50 to 700 times its size once parsed: 10 000 numbers in
+  // extras (16 bytes and more each), 1 000 materials "{}" (tinygltf's Material: 2 KB).
+  ReadOptions small = withColour();
+  small.vertexMemoryBudget = 1;  // the floor: 1 MiB
+  std::string numbers = "0";
+  for (int i = 1; i < 10000; ++i) numbers += ",0";
+  const std::string scene = R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh;
+  std::string path =
+      writeFile("numbers.gltf", gltfOf(kTriangle, R"("extras":[)" + numbers + "]," + scene));
+  EXPECT_EQ(streamError(path, small),
+            path +
+                ": its JSON holds more than 8192 values, which in memory (about 128 bytes "
+                "each) would be more than the 1048576 bytes of this memory budget (a quarter "
+                "of --memory)");
+  std::string materials = "{}";
+  for (int i = 1; i < 1000; ++i) materials += ",{}";
+  path =
+      writeFile("materials.gltf", gltfOf(kTriangle, R"("materials":[)" + materials + "]," + scene));
+  const std::string e = streamError(path, small);
+  EXPECT_EQ(e.rfind(path + ": its 1000 materials take ", 0), 0u) << e;
+  EXPECT_NE(e.find(" bytes in memory, which with the rest of the model is more than the 1048576 "
+                   "bytes of this memory budget"),
+            std::string::npos)
+      << e;
+  EXPECT_EQ(streamError(path, withColour()), "");  // under the default budget they read
+}
+
 TEST(GltfAttack, ANodeSharedByEveryLevelCostsNoMemoryPerInstance) {
   // 19 levels, each node both children of the one above: 2^19 - 1 paths, each drawing the mesh.
   std::string nodes;

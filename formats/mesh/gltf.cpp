@@ -484,6 +484,8 @@ class GltfTriangleStream final : public TriangleStream {
   // The JSON is parsed into memory (nlohmann's values take a few times the text): it may be at
   // most the reader's share of --memory (ReadOptions::vertexMemoryBudget), or this when smaller.
   static constexpr uint64_t kMinJsonBudget = uint64_t{1} << 20;
+  // What one parsed JSON value costs, about: itself, its object's or array's share, its key.
+  static constexpr uint64_t kBytesPerJsonValue = 128;
   // Triangles between two looks at the mappings: their pages are handed back when the buffers
   // together are larger than the budget, and the files are checked for a change.
   static constexpr uint64_t kReleaseEvery = uint64_t{1} << 18;
@@ -510,9 +512,27 @@ class GltfTriangleStream final : public TriangleStream {
                       " arrays and objects");
     {
       nlohmann::json document;
+      // A value takes tens of bytes however short its text ("{}" is 3): the values are counted
+      // as they are parsed, and the parse stops at the budget's worth.
+      const uint64_t maxValues = budget_ / kBytesPerJsonValue;
+      uint64_t values = 0;
+      bool tooMany = false;
+      const auto count = [&](int, nlohmann::json::parse_event_t event, nlohmann::json&) {
+        if (event != nlohmann::json::parse_event_t::object_end &&
+            event != nlohmann::json::parse_event_t::array_end && ++values > maxValues)
+          tooMany = true;
+        if (tooMany) throw std::length_error("too many values");
+        return true;
+      };
       try {
-        document = nlohmann::json::parse(json.begin(), json.end());
+        document = nlohmann::json::parse(json.begin(), json.end(), count);
       } catch (const std::exception& e) {
+        if (tooMany)
+          throwInputError(path() + ": its JSON holds more than " + std::to_string(maxValues) +
+                          " values, which in memory (about " + std::to_string(kBytesPerJsonValue) +
+                          " bytes each) would be more than " + "the " + std::to_string(budget_) +
+                          " bytes of this memory budget (a "
+                          "quarter of --memory)");
         throwInputError(path() + ": " + e.what());
       }
       file_->throwIfChanged();
@@ -580,10 +600,16 @@ class GltfTriangleStream final : public TriangleStream {
         if (!parseOne(o, i)) throwInputError(path() + ": " + trim(err));
       }
     };
+    auto chargeArray = [&](const char* member, uint64_t bytes) {
+      if (const auto found = v.find(member); found != v.end() && found->is_array())
+        charge(member, found->size(), bytes);
+    };
     // Each of `member` parsed by tinygltf's `parseOne(&item, o)` onto the end of `list`.
     auto eachInto = [&](const char* member, auto& list, const auto& parseOne) {
+      using Item = typename std::remove_reference_t<decltype(list)>::value_type;
+      chargeArray(member, sizeof(Item));
       each(member, [&](const nlohmann::json& o, size_t) {
-        typename std::remove_reference_t<decltype(list)>::value_type item;
+        Item item;
         if (!parseOne(&item, o)) return false;
         list.push_back(std::move(item));
         return true;
@@ -592,6 +618,7 @@ class GltfTriangleStream final : public TriangleStream {
     if (const auto found = v.find("extensionsRequired"); found != v.end() && found->is_array())
       for (const nlohmann::json& name : *found)
         model.extensionsRequired.push_back(name.is_string() ? name.get<std::string>() : "");
+    chargeArray("buffers", sizeof(tinygltf::Buffer) + sizeof(std::span<const unsigned char>));
     each("buffers",
          [&](const nlohmann::json& o, size_t i) { return readBuffer(o, i, binary, bin); });
     eachInto("bufferViews", model.bufferViews, [&](auto* x, const nlohmann::json& o) {
@@ -606,6 +633,7 @@ class GltfTriangleStream final : public TriangleStream {
     eachInto("nodes", model.nodes, [&](auto* x, const nlohmann::json& o) {
       return tinygltf::ParseNode(x, &err, o, false);
     });
+    chargeArray("scenes", sizeof(tinygltf::Scene));
     each("scenes", [&](const nlohmann::json& o, size_t) {
       tinygltf::Scene scene;
       tinygltf::ParseIntegerArrayProperty(&scene.nodes, &err, o, "nodes", false);
@@ -621,6 +649,7 @@ class GltfTriangleStream final : public TriangleStream {
     eachInto("materials", model.materials, [&](auto* x, const nlohmann::json& o) {
       return tinygltf::ParseMaterial(x, &err, o, false);
     });
+    chargeArray("images", sizeof(tinygltf::Image));
     each("images", [&](const nlohmann::json& o, size_t i) {
       // Where its bytes are; decoded when a texture drawn uses it (textureOf).
       tinygltf::Image image;
@@ -647,6 +676,19 @@ class GltfTriangleStream final : public TriangleStream {
     eachInto("samplers", model.samplers, [&](auto* x, const nlohmann::json& o) {
       return tinygltf::ParseSampler(x, &err, o, false);
     });
+  }
+
+  // `count` objects of `member` of `bytes` each join the model (a material of tinygltf's takes
+  // 2 KB, its JSON "{}" 3 bytes): refused when the model would outgrow the budget.
+  void charge(const char* member, uint64_t count, uint64_t bytes) {
+    modelBytes_ += count * bytes;
+    if (modelBytes_ > budget_)
+      throwInputError(path() + ": its " + std::to_string(count) + " " + member + " take " +
+                      std::to_string(count * bytes) +
+                      " bytes in memory, which with the rest of "
+                      "the model is more than the " +
+                      std::to_string(budget_) +
+                      " bytes of this memory budget (a quarter of --memory)");
   }
 
   // Buffer `i`: a GLB's BIN chunk (no uri), a data: URI decoded, or a file mapped.
@@ -1113,6 +1155,7 @@ class GltfTriangleStream final : public TriangleStream {
   std::map<std::string, size_t> mappingOf_;                 // by path: its index in sideMappings_
   std::vector<std::vector<unsigned char>> decodedBuffers_;  // the data: URIs
   uint64_t mappedBytes_ = 0;
+  uint64_t modelBytes_ = 0;  // what the model's objects take, about
   uint64_t sinceRelease_ = 0;
   Gltf gltf_;
   std::vector<std::string> filesRead_;         // the buffers and images read, as opened
