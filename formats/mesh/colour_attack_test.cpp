@@ -631,6 +631,25 @@ TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
   }
 }
 
+TEST(GltfAttack, ABinTruncatedWhileItIsReadIsAnIoError) {
+  const std::string bin = writeFile("shrinks.bin", kTriangle);
+  const std::string path = writeFile(
+      "shrinks-bin.gltf",
+      R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh +
+          R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() + R"(shrinks.bin"}]})");
+  auto stream = openTriangleStream(path);
+  ASSERT_EQ(::truncate(bin.c_str(), 0), 0);
+  std::vector<Triangle> part;
+  try {
+    while (stream->next(part, 4) > 0) {
+    }
+    ADD_FAILURE() << "read a file that shrank";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_EQ(std::string(e.what()), fileChangedMessage(bin));
+  }
+}
+
 TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
   // 17 000 buffers of one .bin: mapped each, they used up the 16 384 mappings a process may
   // hold (and a descriptor each).
