@@ -481,8 +481,8 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<std::string> filesRead() const override { return filesRead_; }
 
  private:
-  // The JSON is parsed into memory (nlohmann's values take a few times the text): it may be at
-  // most the reader's share of --memory (ReadOptions::vertexMemoryBudget), or this when smaller.
+  // The JSON is parsed into memory: its text, its values and the model's objects may each take
+  // at most the reader's share of --memory (ReadOptions::vertexMemoryBudget), and at least this.
   static constexpr uint64_t kMinJsonBudget = uint64_t{1} << 20;
   // What one parsed JSON value costs, about: itself, its object's or array's share, its key.
   static constexpr uint64_t kBytesPerJsonValue = 128;
@@ -530,9 +530,8 @@ class GltfTriangleStream final : public TriangleStream {
         if (tooMany)
           throwInputError(path() + ": its JSON holds more than " + std::to_string(maxValues) +
                           " values, which in memory (about " + std::to_string(kBytesPerJsonValue) +
-                          " bytes each) would be more than " + "the " + std::to_string(budget_) +
-                          " bytes of this memory budget (a "
-                          "quarter of --memory)");
+                          " bytes each) would be more than the " + std::to_string(budget_) +
+                          " bytes of this memory budget (a quarter of --memory)");
         throwInputError(path() + ": " + e.what());
       }
       file_->throwIfChanged();
