@@ -123,6 +123,8 @@ add_test(NAME memory_bar
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply $<TARGET_FILE:svodag-serve>)
 add_test(NAME colour_memory_bar
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
+add_test(NAME gltf_memory_bar
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/gltf_memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/bench/gltf/make_sphere_glb.py)
 add_test(NAME deploy_files
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy_test.sh $<TARGET_FILE:svodag-serve>)
 add_test(NAME slurm_array_build
