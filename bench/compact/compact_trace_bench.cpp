@@ -2,11 +2,13 @@
 // place, same camera and effects as docs/tracing.md, in the same run.
 //   compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] [--threads 1] [--turns
 //   5]
-// Rates are rays per second of processor time (the best of `turns` frames
-// each, the encodings in turns); shadow rays: what they add to the frame.
-// Prints a Markdown table (docs/compact.md, "Tracing in place").
-#include <time.h>
-
+// Rates are rays per second of processor time, the best of `turns` frames
+// each, the encodings in turns. Primary rays: the frame without shadows.
+// Shadow rays: a frame of shadow rays only (bench/common/shadow_frame.h),
+// the batches the shaded frame traces from its primary hits, recorded once
+// and traced by each encoding on one thread; with their steps per ray, which
+// the machine's load does not move. Prints a Markdown table (docs/compact.md,
+// "Tracing in place").
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +17,7 @@
 #include <vector>
 
 #include "bench/common/depth_list.h"
+#include "bench/common/shadow_frame.h"
 #include "core/symmetry.h"
 #include "formats/compact.h"
 #include "formats/svdag.h"
@@ -42,20 +45,13 @@ Scene sceneOf(const Options& o, bool shadows) {
   return scene;
 }
 
-// The process's processor time: on a shared, loaded machine it counts the
-// frame's own work, where the wall clock also counts the other processes'.
-double cpuSeconds() {
-  timespec t{};
-  ::clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
-}
-
 struct Entry {
   std::string label;
   std::unique_ptr<SvdagFile> file;
   std::unique_ptr<Tracer> tracer;
-  double shading = INFINITY, shadows = INFINITY;  // best frame seconds
-  RenderStats shadingStats, shadowStats;
+  double primary = INFINITY, shadow = INFINITY;  // best frame seconds
+  RenderStats primaryStats;
+  ShadowFrame shadowFrame;
   Image picture;
 };
 
@@ -63,8 +59,8 @@ int run(const Options& o) {
   std::filesystem::create_directories(o.cache);
   std::printf(
       "| scan | grid | encoding | bytes traced | primary Mrays/cpu-s | shadow Mrays/cpu-s | "
-      "primary ÷ plain | shadow ÷ plain | steps/ray |\n");
-  std::printf("|---|---|---|---:|---:|---:|---:|---:|---:|\n");
+      "primary ÷ plain | shadow ÷ plain | primary steps/ray | shadow steps/ray |\n");
+  std::printf("|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const std::string& scan : o.scans) {
     const std::string name = std::filesystem::path(scan).stem().string();
     for (int depth : o.depths) {
@@ -89,37 +85,41 @@ int run(const Options& o) {
         entries[size_t(g + 1)].label = compactEncodingName(groups[g]);
         entries[size_t(g + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
       }
-      for (Entry& e : entries) e.tracer = makeFileTracer(e.file->contents());
+      for (Entry& e : entries) {
+        e.tracer = makeFileTracer(e.file->contents());
+        e.picture = render(*e.tracer, e.file->contents().transform, sceneOf(o, true));
+      }
+      // The plain DAG's shadow rays, traced by all three: the hits are the same voxels'.
+      const std::vector<ShadowBatch> shadowRays =
+          recordShadowRays(*entries[0].tracer, plain.transform, sceneOf(o, true));
       // In turns, best of `turns`: a burst of load slows one turn of each, not all of one.
       for (int turn = 0; turn < o.turns; ++turn)
         for (Entry& e : entries) {
-          RenderStats a, b;
+          RenderStats stats;
           double start = cpuSeconds();
-          render(*e.tracer, e.file->contents().transform, sceneOf(o, false), &a);
-          if (const double s = cpuSeconds() - start; s < e.shading)
-            e.shading = s, e.shadingStats = a;
-          start = cpuSeconds();
-          Image shadowed = render(*e.tracer, e.file->contents().transform, sceneOf(o, true), &b);
-          if (const double s = cpuSeconds() - start; s < e.shadows)
-            e.shadows = s, e.shadowStats = b;
-          if (turn == 0) e.picture = std::move(shadowed);
+          render(*e.tracer, e.file->contents().transform, sceneOf(o, false), &stats);
+          if (const double s = cpuSeconds() - start; s < e.primary)
+            e.primary = s, e.primaryStats = stats;
+          ShadowFrame frame = traceShadowFrame(*e.tracer, shadowRays);
+          if (frame.seconds < e.shadow) e.shadow = frame.seconds, e.shadowFrame = std::move(frame);
         }
-      const double plainPrimary =
-          double(entries[0].shadingStats.primaryRays) / entries[0].shading / 1e6;
-      const double plainShadow = double(entries[0].shadowStats.shadowRays) /
-                                 std::max(1e-9, entries[0].shadows - entries[0].shading) / 1e6;
+      const Entry& first = entries[0];
+      const double plainPrimary = double(first.primaryStats.primaryRays) / first.primary / 1e6;
+      const double plainShadow = double(first.shadowFrame.rays) / first.shadow / 1e6;
       for (const Entry& e : entries) {
-        const double primary = double(e.shadingStats.primaryRays) / e.shading / 1e6;
-        const double shadow =
-            double(e.shadowStats.shadowRays) / std::max(1e-9, e.shadows - e.shading) / 1e6;
-        const bool same =
-            e.picture.rgb == entries[0].picture.rgb && e.picture.depth == entries[0].picture.depth;
+        const double primary = double(e.primaryStats.primaryRays) / e.primary / 1e6;
+        const double shadow = double(e.shadowFrame.rays) / e.shadow / 1e6;
+        const bool same = e.picture.rgb == first.picture.rgb &&
+                          e.picture.depth == first.picture.depth &&
+                          e.shadowFrame.hit == first.shadowFrame.hit;
         std::printf(
-            "| %s | %d³ | %s%s | %.1f MB | %.1f | %.1f | %.2f | %.2f | %.2f |\n", name.c_str(),
-            1 << depth, e.label.c_str(), same ? "" : " (PICTURE DIFFERS)",
+            "| %s | %d³ | %s%s | %.1f MB | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n",
+            name.c_str(), 1 << depth, e.label.c_str(), same ? "" : " (PICTURE DIFFERS)",
             double(e.tracer->bytes()) / 1e6, primary, shadow, primary / plainPrimary,
             shadow / plainShadow,
-            double(e.shadowStats.steps) / double(std::max<uint64_t>(1, e.shadowStats.rays())));
+            double(e.primaryStats.steps) /
+                double(std::max<uint64_t>(1, e.primaryStats.primaryRays)),
+            double(e.shadowFrame.steps) / double(std::max<uint64_t>(1, e.shadowFrame.rays)));
         std::fflush(stdout);
       }
     }
