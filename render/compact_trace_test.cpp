@@ -119,10 +119,21 @@ void expectSameTraces(const Dag& dag, const std::string& what) {
       EXPECT_EQ(compact->occupied().lo, plain->occupied().lo) << name;
       EXPECT_EQ(compact->occupied().hi, plain->occupied().hi) << name;
       size_t hits = 0;
+      std::vector<std::array<double, 3>> onFaces;  // a little above each face hit
       for (size_t i = 0; i < rays.size(); ++i) {
         const Ray& r = rays[i];
         const RayHit hit = compact->trace(r.origin, r.direction);
         hits += hit.hit;
+        if (hit.hit && hit.normalSign != 0) {
+          std::array<double, 3> from;
+          for (int a = 0; a < 3; ++a) from[a] = double(hit.voxel[a]) + 0.5;
+          from[hit.axis] += hit.normalSign * (0.5 + 1e-4);
+          onFaces.push_back(from);
+          // The bricks around the voxel, as smooth normals read them.
+          std::array<int64_t, 3> corner;
+          for (int a = 0; a < 3; ++a) corner[a] = (hit.voxel[a] - 2) >> 2 << 2;
+          EXPECT_EQ(plain->bricksAt(corner), compact->bricksAt(corner)) << name << " ray " << i;
+        }
         expectSameHit(plain->trace(r.origin, r.direction), hit, name + " ray " + std::to_string(i));
         const double limit = double(int64_t{1} << dag.depth) * 0.7;
         expectSameHit(plain->trace(r.origin, r.direction, limit, 0.002),
@@ -140,6 +151,18 @@ void expectSameTraces(const Dag& dag, const std::string& what) {
       compact->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, compactHits);
       for (size_t i = 0; i < rays.size(); ++i)
         expectSameHit(plainHits[i], compactHits[i], name + " batch ray " + std::to_string(i));
+      // A batch from the faces towards one sun (a beam's shadow rays).
+      const std::array<std::array<double, 3>, 1> sun = {{{0.3, 1, 0.2}}};
+      std::vector<RayHit> plainShadows(onFaces.size()), compactShadows(onFaces.size());
+      plain->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, plainShadows);
+      compact->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, compactShadows);
+      size_t shadowed = 0;
+      for (size_t i = 0; i < onFaces.size(); ++i) {
+        shadowed += compactShadows[i].hit;
+        expectSameHit(plainShadows[i], compactShadows[i],
+                      name + " shadow ray " + std::to_string(i));
+      }
+      EXPECT_GT(shadowed, 0u) << name;
       const double n = double(int64_t{1} << dag.depth);
       const std::array<std::array<double, 3>, 4> corners = {
           {{n, n * 0.9, n}, {n * 0.9, n, n}, {n * 0.8, n * 0.9, n}, {n * 0.9, n * 0.8, n}}};

@@ -8,8 +8,8 @@
 // it instead of mirroring the ray. The node's real child mask is its stored
 // mask moved by the transform; its child in real octant o is the stored
 // child in octant inverse(t)(o), under compose(t, that child's transform).
-// A leaf brick is moved once when it is entered, so the two brick levels
-// are walked exactly as in the plain DAG.
+// A leaf brick is moved when it is entered (BrickRefs::Moved), or a group
+// at a time as the walk enters its groups (BrickRefs::Stored, the tracer's).
 #include <array>
 #include <cstdint>
 #include <span>
@@ -47,27 +47,25 @@ struct CompactTransformTables {
   // A node header's low and high byte (4 octants' codes each) to the real
   // octants that hold a child: the child mask, moved, in one step.
   std::array<std::array<std::array<uint8_t, 256>, 2>, 48> moveHeaderByte{};
-  static const CompactTransformTables& get() {
-    static const CompactTransformTables tables = [] {
-      CompactTransformTables t;
-      for (int g = 0; g < 48; ++g) {
-        for (int o = 0; o < 8; ++o) {
-          t.octantTo[g][o] = uint8_t(transformOctant(g, o));
-          t.octantFrom[g][o] = uint8_t(transformOctant(inverseTransform(g), o));
-        }
-        for (int m = 0; m < 256; ++m)
-          for (int o = 0; o < 8; ++o)
-            if (m >> o & 1) t.moveMask[g][m] |= uint8_t(1u << t.octantTo[g][o]);
-        for (int h = 0; h < 48; ++h) t.compose[g][h] = uint8_t(composeTransforms(g, h));
-        for (int half = 0; half < 2; ++half)
-          for (int b = 0; b < 256; ++b)
-            t.moveHeaderByte[g][half][b] =
-                t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
+  static const CompactTransformTables& get();
+  static CompactTransformTables build() {
+    CompactTransformTables t;
+    for (int g = 0; g < 48; ++g) {
+      for (int o = 0; o < 8; ++o) {
+        t.octantTo[g][o] = uint8_t(transformOctant(g, o));
+        t.octantFrom[g][o] = uint8_t(transformOctant(inverseTransform(g), o));
       }
-      t.findPermutationSwaps();
-      return t;
-    }();
-    return tables;
+      for (int m = 0; m < 256; ++m)
+        for (int o = 0; o < 8; ++o)
+          if (m >> o & 1) t.moveMask[g][m] |= uint8_t(1u << t.octantTo[g][o]);
+      for (int h = 0; h < 48; ++h) t.compose[g][h] = uint8_t(composeTransforms(g, h));
+      for (int half = 0; half < 2; ++half)
+        for (int b = 0; b < 256; ++b)
+          t.moveHeaderByte[g][half][b] =
+              t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
+    }
+    t.findPermutationSwaps();
+    return t;
   }
   // transformBrick by swaps of bits: the axis permutation (as found at
   // construction), then the reflections.
@@ -126,16 +124,32 @@ struct CompactTransformTables {
   }
 };
 
-class CompactTree {
+// At a fixed address, not behind a pointer: the walk's lookups then need no
+// register to hold the tables (its loop is short of registers).
+inline const CompactTransformTables kCompactTransformTables = CompactTransformTables::build();
+inline const CompactTransformTables& CompactTransformTables::get() {
+  return kCompactTransformTables;
+}
+
+// What a reference at the brick level holds. Moved: the 64-bit brick moved
+// into place, as the plain DAG's tree has it (python/src/cells.cpp's walks
+// read it as the brick). Stored: the stored brick's index << 6 | transform,
+// its groups moved one byte at a time as the walk enters them, and brick()
+// the moved brick: a ray enters a brick to cross one or two of its 8
+// groups, so moving all 64 bits on the way in (about 40 dependent
+// operations) costs more than two table lookups per group entered.
+enum class BrickRefs { Moved, Stored };
+
+template <BrickRefs kBricks>
+class CompactTreeOf {
  public:
-  // Interior levels: byte offset << 6 | transform; the brick levels: the
-  // brick moved into place, then its byte (as the plain DAG's tree).
+  // Interior levels: byte offset << 6 | transform; the brick levels: as
+  // kBricks says, then the group's byte (as the plain DAG's tree).
   using Ref = uint64_t;
   static constexpr int kTransformShift = 6;
 
   // `levels`: the file's level sections, root first, leaves last (validated).
-  CompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels)
-      : depth_(depth), tables_(&CompactTransformTables::get()) {
+  CompactTreeOf(int depth, const std::vector<std::span<const uint8_t>>& levels) : depth_(depth) {
     for (size_t l = 0; l + 1 < levels.size(); ++l) levels_[l] = CompactLevelView(levels[l]);
     empty_ = levels.size() < 2;
     if (empty_) return;
@@ -150,37 +164,64 @@ class CompactTree {
   }
   [[gnu::always_inline]] uint32_t mask(int level, Ref node) const {
     if (level == depth_ - 1) return uint32_t(node);
-    if (level == depth_ - 2) return nonZeroBytes(node);
+    if (level == depth_ - 2) {
+      if constexpr (kBricks == BrickRefs::Moved) return nonZeroBytes(node);
+      return kCompactTransformTables
+          .moveMask[node & 63][nonZeroBytes(leaves_[node >> kTransformShift])];
+    }
     const CompactLevelView& view = levels_[size_t(level)];
     const uint32_t header = view.header(node >> kTransformShift);
-    const auto& move = tables_->moveHeaderByte[node & 63];
+    // The tracer's tree hands the header on above the mask, for child().
+    if constexpr (kBricks == BrickRefs::Stored)
+      return kCompactTransformTables.moveMask[node & 63][CompactLevelView::childMask(header)] |
+             header << 8;
+    const auto& move = kCompactTransformTables.moveHeaderByte[node & 63];
     return move[0][header & 0xff] | move[1][header >> 8];
   }
-  [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t, int octant) const {
-    if (level >= depth_ - 2) return node >> (8 * octant) & 0xff;
+  [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t mask, int octant) const {
+    if (level >= depth_ - 2) {
+      if constexpr (kBricks == BrickRefs::Moved) return node >> (8 * octant) & 0xff;
+      // The stored group the real one comes from, its voxels moved.
+      const int t = int(node & 63);
+      const uint64_t stored = leaves_[node >> kTransformShift];
+      return kCompactTransformTables
+          .moveMask[t][stored >> (8 * kCompactTransformTables.octantFrom[t][octant]) & 0xff];
+    }
     const CompactLevelView& view = levels_[size_t(level)];
     const uint64_t at = node >> kTransformShift;
     const int t = int(node & 63);
-    const uint64_t value = view.reference(at, view.header(at), tables_->octantFrom[t][octant]);
+    const uint32_t header = kBricks == BrickRefs::Stored ? mask >> 8 : view.header(at);
+    const uint64_t value =
+        view.reference(at, header, kCompactTransformTables.octantFrom[t][octant]);
     const uint64_t stored = value & ((uint64_t{1} << transformBits_) - 1);
-    const int transform = tables_->compose[t][stored < 48 ? stored : 0];
+    const int transform = kCompactTransformTables.compose[t][stored < 48 ? stored : 0];
     const uint64_t position = value >> transformBits_;
     if (level + 1 < depth_ - 2) {
       // Within the level below: out of it (a file rewritten under the walk) reads its first node.
       return (position < levels_[size_t(level) + 1].size() ? position : 0) << kTransformShift |
              uint64_t(transform);
     }
-    return tables_->moveBrick(transform, leaves_[position < leafCount_ ? position : 0]);
+    const uint64_t leaf = position < leafCount_ ? position : 0;
+    if constexpr (kBricks == BrickRefs::Moved)
+      return kCompactTransformTables.moveBrick(transform, leaves_[leaf]);
+    return leaf << kTransformShift | uint64_t(transform);
+  }
+  // The brick a reference of the brick level stands for, moved into place.
+  uint64_t brick(Ref node) const {
+    if constexpr (kBricks == BrickRefs::Moved) return node;
+    return kCompactTransformTables.moveBrick(int(node & 63), leaves_[node >> kTransformShift]);
   }
 
  private:
   int depth_;
   bool empty_ = true;
   int transformBits_ = 3;
-  const CompactTransformTables* tables_;
   std::array<CompactLevelView, kMaxDepth> levels_{};
   const uint64_t* leaves_ = nullptr;
   uint64_t leafCount_ = 0;
 };
+
+// The walks of python/src/cells.cpp; the tracer takes the Stored kind.
+using CompactTree = CompactTreeOf<BrickRefs::Moved>;
 
 }  // namespace svodag::detail

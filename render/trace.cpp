@@ -423,9 +423,11 @@ template <class Tree>
 void bricksIn(const Tree& tree, int level, typename Tree::Ref node,
               const std::array<int64_t, 3>& corner, const std::array<int64_t, 3>& lo,
               std::array<uint64_t, 8>& bricks) {
-  if (level == tree.depth() - 2) {  // the node is the brick's mask
+  if (level == tree.depth() - 2) {  // the node is the brick's mask, or names it (tree.brick)
+    uint64_t brick = node;
+    if constexpr (requires { tree.brick(node); }) brick = tree.brick(node);
     bricks[size_t((corner[0] - lo[0]) / 4 + (corner[1] - lo[1]) / 4 * 2 +
-                  (corner[2] - lo[2]) / 4 * 4)] = node;
+                  (corner[2] - lo[2]) / 4 * 4)] = brick;
     return;
   }
   const int64_t half = int64_t{1} << (tree.depth() - level - 1);
@@ -564,8 +566,8 @@ std::unique_ptr<Tracer> makeCompactTracer(int depth,
                                           int interleave) {
   uint64_t bytes = 0;
   for (auto level : levels) bytes += level.size();
-  return std::make_unique<TreeTracer<detail::CompactTree>>(detail::CompactTree(depth, levels),
-                                                           bytes, nullptr, interleave);
+  using Tree = detail::CompactTreeOf<detail::BrickRefs::Stored>;
+  return std::make_unique<TreeTracer<Tree>>(Tree(depth, levels), bytes, nullptr, interleave);
 }
 
 std::optional<std::array<float, 3>> Tracer::colourAt(const RayHit& hit) const {

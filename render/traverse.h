@@ -9,8 +9,10 @@
 //   int depth() const;
 //   bool empty() const;
 //   Ref root() const;
-//   uint32_t mask(int level, Ref node) const;
+//   uint32_t mask(int level, Ref node) const;  // bits 0-7; any above are the tree's own
 //   Ref child(int level, Ref node, uint32_t mask, int octant) const;  // set bits only
+//   uint64_t brick(Ref node) const;       // optional: the brick a level depth-2 Ref names
+//                                         // (without it, the Ref is the brick's mask)
 //   static uint32_t slab(Ref child);      // optional: the slab of a child 8 or more wide
 //   (render/slab.h)
 //
