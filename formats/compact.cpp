@@ -86,6 +86,26 @@ class BitWriter {
   int pending_ = 0;
 };
 
+// One node's bytes: its header (a width code per set octant) and its
+// references, `valueOf(s)` the s-th child's value (reference << B | transform).
+template <class ValueOf>
+void appendNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths, uint8_t mask,
+                ValueOf&& valueOf) {
+  uint32_t header = 0;
+  std::array<int, 8> codes{};
+  int slot = 0;
+  for (int o = 0; o < 8; ++o) {
+    if (!(mask >> o & 1)) continue;
+    codes[slot] = codeFor(widths, valueOf(slot));
+    header |= uint32_t(codes[slot]) << (2 * o);
+    ++slot;
+  }
+  BitWriter bits(bytes);
+  bits.put(header, 16);
+  for (int s = 0; s < slot; ++s) bits.put(valueOf(s), widths[codes[s] - 1]);
+  bits.finish();
+}
+
 // `bits` bits from bit `bit` of `base`, whose first `size` bytes may be read.
 uint64_t getBits(const uint8_t* base, uint64_t size, uint64_t bit, int bits) {
   if (bits <= 56 && bit / 8 + 8 <= size) {  // one unaligned load holds them
@@ -129,6 +149,22 @@ uint64_t CompactLevels::bytes() const {
   return total;
 }
 
+int compactReferenceBits(uint64_t value) { return bitsFor(value); }
+
+std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing) {
+  return chooseWidths(needing);
+}
+
+std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
+                                        uint8_t rootTransform) {
+  return {widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform, 0, 0, 0};
+}
+
+void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
+                       uint8_t mask, const uint64_t* values) {
+  appendNode(bytes, widths, mask, [&](int s) { return values[s]; });
+}
+
 std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above) {
   std::vector<uint64_t> count(nodes, 0);
   for (const SymChild& c : above.children) ++count[c.node];
@@ -157,8 +193,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   }
   const std::array<uint8_t, 3> widths = chooseWidths(needing);
 
-  std::vector<uint8_t> bytes = {widths[0],     widths[1], widths[2], uint8_t(groupSize(group)),
-                                rootTransform, 0,         0,         0};
+  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform);
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (size_t k = 0; k < order.size(); ++k) {
@@ -175,20 +210,8 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       __builtin_prefetch(&referenceOf[level.children[c].node]);
     const uint32_t i = order[k];
     offsetOf[i] = written + bytes.size() - compact::kLevelPrefixBytes;
-    uint32_t header = 0;
-    std::array<int, 8> codes{};
-    int slot = 0;
-    for (int o = 0; o < 8; ++o) {
-      if (!(level.masks[i] >> o & 1)) continue;
-      codes[slot] = codeFor(widths, valueOf(level.children[level.firstChild[i] + slot]));
-      header |= uint32_t(codes[slot]) << (2 * o);
-      ++slot;
-    }
-    BitWriter bits(bytes);
-    bits.put(header, 16);
-    for (int s = 0; s < slot; ++s)
-      bits.put(valueOf(level.children[level.firstChild[i] + s]), widths[codes[s] - 1]);
-    bits.finish();
+    appendNode(bytes, widths, level.masks[i],
+               [&](int s) { return valueOf(level.children[level.firstChild[i] + s]); });
     if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
       write(bytes);
       written += bytes.size();

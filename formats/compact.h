@@ -121,6 +121,18 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
                                          std::span<const uint64_t> referenceOf,
                                          const ByteSink& write);
 
+// encodeCompactLevel in pieces, for a level encoded from records on disk
+// (the stage's spilling path, pipeline/compact_stage.h): the bits a
+// reference value (reference << B | transform) needs; the three widths from
+// how many values need 1..64 bits; the level's prefix; one node appended,
+// `values` its children's in octant order.
+int compactReferenceBits(uint64_t value);
+std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing);
+std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
+                                        uint8_t rootTransform);
+void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
+                       uint8_t mask, const uint64_t* values);
+
 // Validates every byte: structure, references in range and at node starts,
 // the SymDag canonical under its group, and the bytes exactly those
 // encodeCompact gives for it. Throws Error (Format) "<name>: level L: fault".

@@ -1,6 +1,7 @@
 #include "pipeline/compact_stage.h"
 
 #include <fcntl.h>
+#include <malloc.h>
 #include <unistd.h>
 #include <xxhash.h>
 
@@ -8,6 +9,8 @@
 #include <bit>
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
+#include <memory>
 #include <numeric>
 
 #include "core/error.h"
@@ -18,6 +21,15 @@
 namespace svodag {
 
 namespace {
+
+namespace fs = std::filesystem;
+
+// Lets a vector's memory go: `v = {}` would pick the initializer-list
+// assignment, which keeps the capacity (and the pages).
+template <class Vector>
+void freeVector(Vector& v) {
+  Vector().swap(v);
+}
 
 // A merged plain level read front to back, through a buffer when it is a file.
 class LevelReader {
@@ -37,6 +49,7 @@ class LevelReader {
   }
   uint64_t size() const { return fd_ >= 0 ? size_ : source_.bytes.size(); }
   bool done() const { return pos_ >= size(); }
+  uint64_t position() const { return pos_; }
   // The next `count` bytes (count <= kBuffer), valid until the next call.
   const uint8_t* next(size_t count) {
     if (pos_ + count > size())
@@ -169,7 +182,7 @@ class NodeFolder {
   }
   uint64_t bytes() const { return out_.bytes() + table_.size() * sizeof(Slot); }
   // Once the level is folded the table is not needed; the sort that follows has its memory.
-  void release() { table_ = {}; }
+  void release() { freeVector(table_); }
 
  private:
   static constexpr uint32_t kEmpty = UINT32_MAX;
@@ -224,7 +237,7 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
       stabilizer[i] = c.stabilizer;
     }
   });
-  masks = {};
+  freeVector(masks);
   std::vector<uint64_t> distinct = least;
   std::sort(distinct.begin(), distinct.end());
   distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
@@ -357,14 +370,14 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
                             id.size() * 5 + map.starts.bytes());
   out.byRank.resize(sorted.size());
   for (size_t k = 0; k < sorted.size(); ++k) out.byRank[k] = sorted[k].id;
-  sorted = {};
+  freeVector(sorted);
   std::vector<uint32_t> rank(level.nodeCount());
   map.stabilizer.resize(level.nodeCount());
   for (uint32_t k = 0; k < out.byRank.size(); ++k) {
     rank[out.byRank[k]] = k;
     map.stabilizer[k] = out.stabilizer[out.byRank[k]];
   }
-  out.stabilizer = {};
+  freeVector(out.stabilizer);
   for (uint32_t& i : id) i = rank[i];
   map.node = std::move(id);
   below = std::move(map);
@@ -388,6 +401,696 @@ std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const SymLevel& a
   return byRank;
 }
 
+// ---- The spilling path: the same reduction and bytes, every level-sized
+// structure held as sorted runs in unlinked files of the work directory
+// (docs/compact.md, "Out of core"). Each step is a stream of fixed-size
+// records into an external sort, merged into the next step in order.
+
+// The memory the spilling path's buffers share: what each sort may hold
+// before it writes a run, and what each merge's run buffers take.
+struct SpillSpace {
+  std::function<std::string(const std::string&)> path;
+  uint64_t sortBytes = 0, readBytes = 0;
+  uint64_t now = 0, peak = 0;  // the buffers' bytes held, now and at most
+  int files = 0;
+  void hold(uint64_t bytes) {
+    now += bytes;
+    peak = std::max(peak, now);
+  }
+  void drop(uint64_t bytes) { now -= bytes; }
+};
+
+// A file of the work directory unlinked once opened: a kill leaves nothing
+// behind, and the space comes back when it is closed.
+class SpillFile {
+ public:
+  explicit SpillFile(SpillSpace& space)
+      : path_(space.path("compact-spill-" + std::to_string(space.files++))) {
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+    if (fd_ < 0) throwIoError(path_, "cannot create", errno);
+    ::unlink(path_.c_str());
+  }
+  SpillFile(const SpillFile&) = delete;
+  SpillFile& operator=(const SpillFile&) = delete;
+  ~SpillFile() { ::close(fd_); }
+  void append(const void* data, size_t bytes) {
+    writeExactlyAt(fd_, path_, data, bytes, size_);
+    size_ += bytes;
+  }
+  void read(void* data, size_t bytes, uint64_t at) const {
+    readExactlyAt(fd_, path_, data, bytes, at);
+  }
+  uint64_t size() const { return size_; }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  uint64_t size_ = 0;
+};
+
+// Records of [begin, end) of a spill file, front to back through a buffer.
+template <class T>
+class RunReader {
+ public:
+  RunReader(const SpillFile& file, uint64_t begin, uint64_t end, size_t bufferRecords)
+      : file_(&file), at_(begin), end_(end), buffer_(std::max<size_t>(1, bufferRecords)) {
+    fill();
+  }
+  bool empty() const { return pos_ == count_; }
+  const T& front() const { return buffer_[pos_]; }
+  void pop() {
+    if (++pos_ == count_) fill();
+  }
+
+ private:
+  void fill() {
+    count_ = size_t(std::min<uint64_t>(buffer_.size(), (end_ - at_) / sizeof(T)));
+    pos_ = 0;
+    if (count_ == 0) return;
+    file_->read(buffer_.data(), count_ * sizeof(T), at_);
+    at_ += count_ * sizeof(T);
+  }
+  const SpillFile* file_;
+  uint64_t at_, end_;
+  std::vector<T> buffer_;
+  size_t pos_ = 0, count_ = 0;
+};
+
+// Records appended to a spill file through a buffer, then read back (as
+// often as asked) front to back.
+template <class T>
+class RecordFile {
+ public:
+  explicit RecordFile(SpillSpace& space) : space_(space), file_(space) {}
+  void push(const T& record) {
+    if (buffer_.empty()) buffer_.reserve(kRecords);
+    buffer_.push_back(record);
+    last_ = record;
+    if (buffer_.size() == kRecords) flush();
+  }
+  const T& last() const { return last_; }  // the record pushed last
+  void finish() {
+    flush();
+    freeVector(buffer_);
+  }
+  uint64_t count() const { return (file_.size() / sizeof(T)) + buffer_.size(); }
+  RunReader<T> reader() const {
+    return RunReader<T>(file_, 0, file_.size(), size_t(space_.readBytes / 4 / sizeof(T)));
+  }
+
+ private:
+  static constexpr size_t kRecords = (size_t{256} << 10) / sizeof(T);
+  void flush() {
+    if (!buffer_.empty()) file_.append(buffer_.data(), buffer_.size() * sizeof(T));
+    buffer_.clear();
+  }
+  SpillSpace& space_;
+  SpillFile file_;
+  std::vector<T> buffer_;
+  T last_{};
+};
+
+// An external sort: records pushed, written in sorted runs of the space's
+// sortBytes, then merged (a run per buffer of readBytes / fan-in; more
+// runs than that are merged in rounds first) and read once, in order.
+template <class T, class Less>
+class SpillSorter {
+ public:
+  explicit SpillSorter(SpillSpace& space)
+      : space_(space),
+        file_(std::make_unique<SpillFile>(space)),
+        bufferRecords_(std::max<size_t>(1, size_t(space.sortBytes / sizeof(T)))) {}
+  SpillSorter(const SpillSorter&) = delete;
+  SpillSorter& operator=(const SpillSorter&) = delete;
+  ~SpillSorter() {
+    release();
+    closeReaders();
+  }
+  void push(const T& record) {
+    if (buffer_.capacity() == 0) {
+      buffer_.reserve(bufferRecords_);
+      space_.hold(bufferRecords_ * sizeof(T));
+    }
+    buffer_.push_back(record);
+    if (buffer_.size() == bufferRecords_) writeRun();
+  }
+  // After the last push: the last run written and the buffer let go.
+  void finish() {
+    writeRun();
+    release();
+  }
+  // The next record in order; false after the last. Push no more once called.
+  bool next(T& out) {
+    if (!merging_) startMerge();
+    if (mergeOne(out)) return true;
+    closeReaders();
+    return false;
+  }
+
+ private:
+  struct Run {
+    uint64_t begin, end;
+  };
+  auto greater() {
+    return [this](size_t a, size_t b) { return Less{}(readers_[b].front(), readers_[a].front()); };
+  }
+  void writeRun() {
+    if (buffer_.empty()) return;
+    std::sort(buffer_.begin(), buffer_.end(), Less{});
+    const uint64_t begin = file_->size();
+    file_->append(buffer_.data(), buffer_.size() * sizeof(T));
+    runs_.push_back({begin, file_->size()});
+    buffer_.clear();
+  }
+  void release() {
+    if (buffer_.capacity() != 0) space_.drop(bufferRecords_ * sizeof(T));
+    freeVector(buffer_);
+  }
+  size_t fanIn() const { return size_t(std::max<uint64_t>(2, space_.readBytes / kMinRunBuffer)); }
+  void openReaders(size_t from, size_t to) {
+    const size_t each = size_t(space_.readBytes / sizeof(T) / (to - from));
+    space_.hold(space_.readBytes);
+    held_ = true;
+    for (size_t r = from; r < to; ++r) {
+      readers_.emplace_back(*file_, runs_[r].begin, runs_[r].end, each);
+      if (!readers_.back().empty()) heap_.push_back(readers_.size() - 1);
+    }
+    std::make_heap(heap_.begin(), heap_.end(), greater());
+  }
+  void closeReaders() {
+    readers_.clear();
+    heap_.clear();
+    if (held_) space_.drop(space_.readBytes);
+    held_ = false;
+  }
+  void startMerge() {
+    merging_ = true;
+    finish();
+    // Rounds of fanIn() runs into one, into a second file, until one merge takes them all.
+    while (runs_.size() > fanIn()) {
+      auto merged = std::make_unique<SpillFile>(space_);
+      std::vector<Run> next;
+      for (size_t from = 0; from < runs_.size(); from += fanIn()) {
+        openReaders(from, std::min(runs_.size(), from + fanIn()));
+        std::vector<T> out;
+        out.reserve(kMinRunBuffer / sizeof(T) + 1);
+        const uint64_t begin = merged->size();
+        for (T record; mergeOne(record);) {
+          out.push_back(record);
+          if (out.size() * sizeof(T) >= kMinRunBuffer) {
+            merged->append(out.data(), out.size() * sizeof(T));
+            out.clear();
+          }
+        }
+        merged->append(out.data(), out.size() * sizeof(T));
+        next.push_back({begin, merged->size()});
+        closeReaders();
+      }
+      file_ = std::move(merged);
+      runs_ = std::move(next);
+    }
+    openReaders(0, runs_.size());
+  }
+  bool mergeOne(T& out) {
+    if (heap_.empty()) return false;
+    std::pop_heap(heap_.begin(), heap_.end(), greater());
+    RunReader<T>& reader = readers_[heap_.back()];
+    out = reader.front();
+    reader.pop();
+    if (reader.empty())
+      heap_.pop_back();
+    else
+      std::push_heap(heap_.begin(), heap_.end(), greater());
+    return true;
+  }
+  static constexpr uint64_t kMinRunBuffer = uint64_t{16} << 10;
+  SpillSpace& space_;
+  std::unique_ptr<SpillFile> file_;
+  size_t bufferRecords_;
+  std::vector<T> buffer_;
+  std::vector<Run> runs_;
+  std::vector<RunReader<T>> readers_;
+  std::vector<size_t> heap_;  // readers not yet drained, least front first
+  bool merging_ = false, held_ = false;
+};
+
+// A plain node's class, as the level above reads it: `at` is its word
+// offset (interior levels) or its index (the leaves), the map's order.
+struct MapRecord {
+  uint64_t at, stabilizer;
+  uint32_t k;         // canonical index of its class
+  uint8_t transform;  // below 48, | kSymmetric
+};
+struct ByAt {
+  bool operator()(const MapRecord& a, const MapRecord& b) const { return a.at < b.at; }
+};
+using SpilledMap = SpillSorter<MapRecord, ByAt>;
+
+// A value by canonical index: a stored rank, or what a reference holds.
+struct IndexedValue {
+  uint64_t value;
+  uint32_t k;
+};
+struct ByIndex {
+  bool operator()(const IndexedValue& a, const IndexedValue& b) const { return a.k < b.k; }
+};
+using SpilledValues = SpillSorter<IndexedValue, ByIndex>;
+
+using ClassFile = RecordFile<SymNodeKey>;  // a reduced level's nodes, canonical order
+
+struct LeafRecord {
+  uint64_t least, stabilizer;
+  uint32_t index;
+  uint8_t transform;
+};
+struct ByLeast {
+  bool operator()(const LeafRecord& a, const LeafRecord& b) const {
+    return a.least != b.least ? a.least < b.least : a.index < b.index;
+  }
+};
+
+uint8_t mapTransform(uint8_t transform, uint64_t stabilizer) {
+  return uint8_t(transform | (stabilizer != 1 ? kSymmetric : 0));
+}
+
+// The leaf level's classes (the distinct least masks ascending, into
+// `classes`) and its map, as reduceLeaves.
+std::unique_ptr<SpilledMap> spillLeaves(const LevelSource& plain, SymmetryGroup group, int threads,
+                                        SpillSpace& space, RecordFile<uint64_t>& classes) {
+  LevelReader reader(plain);
+  SpillSorter<LeafRecord, ByLeast> sorted(space);
+  std::vector<uint64_t> masks;
+  std::vector<LeafRecord> batch;
+  for (uint32_t index = 0; reader.size() - reader.position() >= 8;) {
+    masks.clear();
+    while (reader.size() - reader.position() >= 8 && masks.size() < kBatchNodes)
+      std::memcpy(&masks.emplace_back(), reader.next(8), 8);
+    batch.resize(masks.size());
+    const size_t share = (masks.size() + size_t(threads) - 1) / size_t(threads);
+    onThreads(threads, [&](int t) {
+      for (size_t i = size_t(t) * share; i < std::min(masks.size(), size_t(t + 1) * share); ++i) {
+        const LeafClass c = classOfLeaf(group, masks[i]);
+        batch[i] = {c.representative, c.stabilizer, uint32_t(index + i),
+                    mapTransform(c.transform, c.stabilizer)};
+      }
+    });
+    for (const LeafRecord& leaf : batch) sorted.push(leaf);
+    index += uint32_t(masks.size());
+  }
+  auto map = std::make_unique<SpilledMap>(space);
+  uint32_t k = 0;
+  bool first = true;
+  for (LeafRecord leaf; sorted.next(leaf);) {
+    if (!first && leaf.least != classes.last()) ++k;
+    if (first || leaf.least != classes.last()) classes.push(leaf.least);
+    first = false;
+    map->push({leaf.index, leaf.stabilizer, k, leaf.transform});
+  }
+  classes.finish();
+  map->finish();
+  return map;
+}
+
+struct ChildReference {
+  uint64_t reference;  // the plain child's word offset, or leaf index
+  uint32_t node;
+  uint8_t slot;
+};
+struct ByReference {
+  bool operator()(const ChildReference& a, const ChildReference& b) const {
+    if (a.reference != b.reference) return a.reference < b.reference;
+    return a.node != b.node ? a.node < b.node : a.slot < b.slot;
+  }
+};
+struct ResolvedChild {
+  uint64_t stabilizer;
+  uint32_t node, k;
+  uint8_t slot, transform;
+};
+template <class T>
+struct ByNodeSlot {
+  bool operator()(const T& a, const T& b) const {
+    return a.node != b.node ? a.node < b.node : a.slot < b.slot;
+  }
+};
+struct FoldRecord {
+  SymNodeKey key;
+  uint64_t stabilizer, at;
+  uint8_t transform;
+};
+// The canonical order (reduceInterior's sort: the mask, then the children),
+// then the plain order.
+struct ByKey {
+  bool operator()(const FoldRecord& a, const FoldRecord& b) const {
+    return a.key != b.key ? a.key < b.key : a.at < b.at;
+  }
+};
+
+// An interior level's classes over the level below (its map `below`), in
+// canonical order into `classes`, and this level's map, as reduceInterior.
+std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGroup group,
+                                          std::unique_ptr<SpilledMap> below, int threads,
+                                          SpillSpace& space, ClassFile& classes) {
+  // The children's classes: the references sorted, read against the map below in its order.
+  SpillSorter<ResolvedChild, ByNodeSlot<ResolvedChild>> resolved(space);
+  {
+    SpillSorter<ChildReference, ByReference> references(space);
+    LevelReader reader(plain);
+    for (uint32_t node = 0; !reader.done(); ++node) {
+      uint32_t header;
+      std::memcpy(&header, reader.next(4), 4);
+      const int n = std::popcount(childMaskOf(header));
+      const uint8_t* refs = reader.next(size_t(n) * 4);
+      for (int c = 0; c < n; ++c) {
+        uint32_t ref;
+        std::memcpy(&ref, refs + 4 * c, 4);
+        references.push({ref, node, uint8_t(c)});
+      }
+    }
+    MapRecord m{};
+    bool have = below->next(m);
+    for (ChildReference r; references.next(r);) {
+      while (have && m.at < r.reference) have = below->next(m);
+      if (!have || m.at != r.reference)
+        throw Error(ErrorKind::Internal,
+                    "compact stage: a reference to no node of the merged level");
+      resolved.push({m.stabilizer, r.node, m.k, r.slot, m.transform});
+    }
+    resolved.finish();
+    below.reset();
+  }
+  // Each node's class, a batch on the threads, folded by a sort on the key.
+  SpillSorter<FoldRecord, ByKey> folding(space);
+  {
+    LevelReader reader(plain);
+    std::vector<PlainNode> batch;
+    std::vector<uint64_t> at;
+    std::vector<NodeClass> classOf;
+    uint64_t word = 0;
+    uint32_t node = 0;
+    ResolvedChild child{};
+    while (!reader.done()) {
+      batch.clear();
+      at.clear();
+      while (!reader.done() && batch.size() < kBatchNodes) {
+        PlainNode& p = batch.emplace_back();
+        uint32_t header;
+        std::memcpy(&header, reader.next(4), 4);
+        p.mask = uint8_t(childMaskOf(header));
+        const int n = std::popcount(p.mask);
+        reader.next(size_t(n) * 4);
+        for (int c = 0; c < n; ++c) {
+          if (!resolved.next(child) || child.node != node || child.slot != c)
+            throw Error(ErrorKind::Internal, "compact stage: a spilled child out of order");
+          p.kids[c] = {child.k, uint8_t(child.transform & ~kSymmetric)};
+          p.stabilizers[c] = child.transform & kSymmetric ? child.stabilizer : 1;
+        }
+        at.push_back(word);
+        word += 1 + uint64_t(n);
+        ++node;
+      }
+      classOf.resize(batch.size());
+      const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
+      onThreads(threads, [&](int t) {
+        for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i)
+          classOf[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
+      });
+      for (size_t i = 0; i < batch.size(); ++i)
+        folding.push({classOf[i].representative, classOf[i].stabilizer, at[i],
+                      mapTransform(classOf[i].transform, classOf[i].stabilizer)});
+    }
+  }
+  // A class's index is its rank in key order; its stabilizer its first node's.
+  auto map = std::make_unique<SpilledMap>(space);
+  uint32_t k = 0;
+  uint64_t stabilizer = 0;
+  bool first = true;
+  for (FoldRecord f; folding.next(f);) {
+    if (first || f.key != classes.last()) {
+      if (!first) ++k;
+      classes.push(f.key);
+      stabilizer = f.stabilizer;
+      first = false;
+    }
+    map->push({f.at, stabilizer, k, f.transform});
+  }
+  classes.finish();
+  map->finish();
+  return map;
+}
+
+struct CountRecord {
+  uint64_t count;
+  uint32_t k;
+};
+struct MostReferenced {  // compactStoredOrder's: most references first, ties by canonical index
+  bool operator()(const CountRecord& a, const CountRecord& b) const {
+    return a.count != b.count ? a.count > b.count : a.k < b.k;
+  }
+};
+
+// The stored rank of each of the `nodes` nodes of the level below `above`, by canonical index.
+std::unique_ptr<SpilledValues> storedRanks(uint64_t nodes, const ClassFile& above,
+                                           SpillSpace& space) {
+  SpillSorter<uint32_t, std::less<uint32_t>> children(space);
+  for (RunReader<SymNodeKey> r = above.reader(); !r.empty(); r.pop())
+    for (int c = 0, n = std::popcount(r.front()[0]); c < n; ++c)
+      children.push(uint32_t(r.front()[1 + c] >> 8));
+  SpillSorter<CountRecord, MostReferenced> counts(space);
+  uint32_t k = 0;
+  uint64_t count = 0;
+  for (uint32_t child; children.next(child);) {
+    if (child >= nodes)
+      throw Error(ErrorKind::Internal, "compact stage: a child beyond the level below");
+    for (; k < child; ++k, count = 0) counts.push({count, k});
+    ++count;
+  }
+  for (; k < nodes; ++k, count = 0) counts.push({count, k});
+  counts.finish();
+  auto ranks = std::make_unique<SpilledValues>(space);
+  uint64_t rank = 0;
+  for (CountRecord c; counts.next(c);) ranks->push({rank++, c.k});
+  ranks->finish();
+  return ranks;
+}
+
+struct RankedLeaf {
+  uint64_t rank, mask;
+};
+struct ByLeafRank {
+  bool operator()(const RankedLeaf& a, const RankedLeaf& b) const { return a.rank < b.rank; }
+};
+
+// The leaf level in stored order into `file`; returns what a reference to
+// each leaf holds (its stored index), by canonical index.
+std::unique_ptr<SpilledValues> writeSpilledLeaves(const RecordFile<uint64_t>& leaves,
+                                                  SpilledValues& ranks, SpillSpace& space,
+                                                  CompactLevelFile& file) {
+  SpillSorter<RankedLeaf, ByLeafRank> stored(space);
+  auto referenceOf = std::make_unique<SpilledValues>(space);
+  RunReader<uint64_t> mask = leaves.reader();
+  for (IndexedValue r; ranks.next(r); mask.pop()) {
+    if (mask.empty()) throw Error(ErrorKind::Internal, "compact stage: a spilled leaf lost");
+    stored.push({r.value, mask.front()});
+    referenceOf->push(r);
+  }
+  referenceOf->finish();
+  std::vector<uint64_t> out;
+  for (RankedLeaf leaf; stored.next(leaf);) {
+    out.push_back(leaf.mask);
+    if (out.size() == (size_t{1} << 17)) {
+      file.write({reinterpret_cast<const uint8_t*>(out.data()), out.size() * 8});
+      out.clear();
+    }
+  }
+  file.write({reinterpret_cast<const uint8_t*>(out.data()), out.size() * 8});
+  return referenceOf;
+}
+
+struct ChildUse {
+  uint32_t child, node;
+  uint8_t slot, transform;
+};
+struct ByChild {
+  bool operator()(const ChildUse& a, const ChildUse& b) const {
+    if (a.child != b.child) return a.child < b.child;
+    return a.node != b.node ? a.node < b.node : a.slot < b.slot;
+  }
+};
+struct SlotValue {
+  uint64_t value;  // reference << B | transform
+  uint32_t node;
+  uint8_t slot;
+};
+struct StoredNode {
+  uint64_t values[8];
+  uint64_t rank;
+  uint32_t k;
+  uint8_t mask;
+};
+struct ByStoredRank {
+  bool operator()(const StoredNode& a, const StoredNode& b) const { return a.rank < b.rank; }
+};
+
+// An interior level's bytes (classes in canonical order, `ranks` their
+// stored order, `referenceBelow` what references to the level below hold),
+// as encodeCompactLevel writes them; returns each node's byte offset after
+// the prefix, by canonical index.
+std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValues& ranks,
+                                             SpilledValues& referenceBelow, SymmetryGroup group,
+                                             uint8_t rootTransform, SpillSpace& space,
+                                             CompactLevelFile& file) {
+  const int tbits = transformBits(group);
+  SpillSorter<SlotValue, ByNodeSlot<SlotValue>> values(space);
+  std::array<uint64_t, 65> needing{};
+  {
+    SpillSorter<ChildUse, ByChild> uses(space);
+    uint32_t node = 0;
+    for (RunReader<SymNodeKey> r = level.reader(); !r.empty(); r.pop(), ++node)
+      for (int s = 0, n = std::popcount(r.front()[0]); s < n; ++s)
+        uses.push(
+            {uint32_t(r.front()[1 + s] >> 8), node, uint8_t(s), uint8_t(r.front()[1 + s] & 0xff)});
+    IndexedValue ref{};
+    bool have = referenceBelow.next(ref);
+    for (ChildUse u; uses.next(u);) {
+      while (have && ref.k < u.child) have = referenceBelow.next(ref);
+      if (!have || ref.k != u.child)
+        throw Error(ErrorKind::Internal, "compact stage: a spilled child with no reference");
+      const uint64_t value = ref.value << tbits | u.transform;
+      ++needing[size_t(compactReferenceBits(value))];
+      values.push({value, u.node, u.slot});
+    }
+    values.finish();
+  }
+  const std::array<uint8_t, 3> widths = compactReferenceWidths(needing);
+  SpillSorter<StoredNode, ByStoredRank> stored(space);
+  {
+    RunReader<SymNodeKey> r = level.reader();
+    SlotValue v{};
+    uint32_t node = 0;
+    for (IndexedValue rank; ranks.next(rank); r.pop(), ++node) {
+      if (r.empty() || rank.k != node)
+        throw Error(ErrorKind::Internal, "compact stage: a spilled rank out of order");
+      StoredNode s{};
+      s.rank = rank.value;
+      s.k = node;
+      s.mask = uint8_t(r.front()[0]);
+      for (int c = 0, n = std::popcount(s.mask); c < n; ++c) {
+        if (!values.next(v) || v.node != node || v.slot != c)
+          throw Error(ErrorKind::Internal, "compact stage: a spilled value out of order");
+        s.values[c] = v.value;
+      }
+      stored.push(s);
+    }
+    if (!r.empty()) throw Error(ErrorKind::Internal, "compact stage: a spilled node with no rank");
+  }
+  auto offsetOf = std::make_unique<SpilledValues>(space);
+  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform);
+  uint64_t written = 0;  // bytes handed to the file, prefix included
+  for (StoredNode s; stored.next(s);) {
+    offsetOf->push({written + bytes.size() - compact::kLevelPrefixBytes, s.k});
+    appendCompactNode(bytes, widths, s.mask, s.values);
+    if (bytes.size() >= (size_t{1} << 20)) {
+      file.write(bytes);
+      written += bytes.size();
+      bytes.clear();
+    }
+  }
+  file.write(bytes);
+  offsetOf->finish();
+  return offsetOf;
+}
+
+// What the spilling path holds beside its sorts: the plain level's read
+// buffer, a batch of plain nodes and their classes, the record files' buffers.
+constexpr uint64_t kSpillFixedBytes = uint64_t{8} << 20;
+// The least the sorts must have: below it, the build stops (Limit).
+constexpr uint64_t kSpillLeastSortBytes = uint64_t{1} << 20;
+
+CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
+                             const CompactStageOptions& options) {
+  const int count = depth - 1;
+  const Interrupter& interrupter =
+      options.interrupter ? *options.interrupter : Interrupter::never();
+  const int threads = std::max(1, options.threads);
+  SpillSpace space;
+  space.path = options.spillPath;
+  const uint64_t sorts = options.memoryLimit - kSpillFixedBytes;
+  space.sortBytes = options.spillSortBytes ? options.spillSortBytes : sorts / 4;
+  space.readBytes = space.sortBytes / 2;
+  CompactedDag out;
+  out.levels.resize(size_t(count));
+
+  auto leaves = std::make_unique<RecordFile<uint64_t>>(space);
+  std::unique_ptr<SpilledMap> map =
+      spillLeaves(plain.back(), options.group, threads, space, *leaves);
+  out.nodes += leaves->count();
+  if (options.onLevel) options.onLevel(count - 1);
+  std::unique_ptr<SpilledValues> referenceOf;
+  std::unique_ptr<ClassFile> pending;
+  for (int g = count - 2; g >= 0; --g) {
+    interrupter.check("while reducing the merged levels");
+    auto folded = std::make_unique<ClassFile>(space);
+    map = spillInterior(plain[size_t(g)], options.group, std::move(map), threads, space, *folded);
+    out.nodes += folded->count();
+    const int below = g + 1;
+    CompactLevelFile file(options.levelPath(below));
+    if (below + 1 == count) {
+      const std::unique_ptr<SpilledValues> ranks = storedRanks(leaves->count(), *folded, space);
+      referenceOf = writeSpilledLeaves(*leaves, *ranks, space, file);
+      out.levels[size_t(below)] = file.commit(leaves->count());
+      leaves.reset();
+    } else {
+      const std::unique_ptr<SpilledValues> ranks = storedRanks(pending->count(), *folded, space);
+      referenceOf = encodeSpilled(*pending, *ranks, *referenceOf, options.group, 0, space, file);
+      out.levels[size_t(below)] = file.commit(pending->count());
+    }
+    pending = std::move(folded);
+    malloc_trim(0);  // the level's sorts freed their buffers; the heap gives them back
+    if (options.onLevel) options.onLevel(g);
+  }
+  MapRecord root{}, extra{};
+  if (!pending || pending->count() != 1 || !map->next(root) || map->next(extra))
+    throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
+  CompactLevelFile file(options.levelPath(0));
+  SpilledValues first(space);
+  first.push({0, 0});
+  first.finish();
+  encodeSpilled(*pending, first, *referenceOf, options.group, uint8_t(root.transform & ~kSymmetric),
+                space, file);
+  out.levels[0] = file.commit(1);
+  out.peakBytes = space.peak + kSpillFixedBytes;
+  return out;
+}
+// At least what the in-memory path's vectors would hold at once, at its
+// largest level, were every plain node its own class (classes are fewer,
+// never more): within the limit, the stage reduces in memory; past it, it
+// spills. Per plain node of the level reduced (P, W words) and of the one
+// below (P1, W1): its map and bitmap, the folded nodes and children, the
+// table, the ids, the sort and ranks; the level below waiting and its
+// encoding's order, offsets and counts; the references two levels down.
+uint64_t inMemoryBound(const std::vector<LevelSource>& plain) {
+  const size_t count = plain.size();
+  auto words = [&](size_t g) {
+    const LevelSource& level = plain[g];
+    return (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
+  };
+  auto folded = [&](uint64_t p, uint64_t w) { return 21 * p + 8 * (w > p ? w - p : 0); };
+  const uint64_t leaves = plain.back().nodes;
+  uint64_t most = 41 * leaves;  // reduceLeaves: masks, least, stabilizers, distinct, map
+  for (size_t g = 0; g + 1 < count; ++g) {
+    const uint64_t p = plain[g].nodes, w = words(g), p1 = plain[g + 1].nodes;
+    const bool aboveLeaves = g + 2 == count;
+    const uint64_t w1 = aboveLeaves ? 0 : words(g + 1);
+    const uint64_t p2 = aboveLeaves ? 0 : plain[g + 2].nodes;
+    const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 8 * p / 3 + 8));
+    const uint64_t below = 13 * p1 + w1 / 4 + (aboveLeaves ? 8 * p1 : folded(p1, w1));
+    most = std::max(
+        most, folded(p, w) + table + 25 * p + w / 4 + below + 32 * p1 + 8 * p2 + 8 * leaves + 4096);
+  }
+  return most;
+}
+
 }  // namespace
 
 CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plain,
@@ -397,6 +1100,17 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
     throw Error(ErrorKind::Internal, "compact stage: the merge gave the wrong number of levels");
   const Interrupter& interrupter =
       options.interrupter ? *options.interrupter : Interrupter::never();
+  // The stages before leave freed heap resident: handed back, it is not counted against --memory.
+  malloc_trim(0);
+  if (options.spill || inMemoryBound(plain) > options.memoryLimit) {
+    if (options.memoryLimit < kSpillFixedBytes + 8 * kSpillLeastSortBytes || !options.spillPath)
+      throw Error(ErrorKind::Limit,
+                  "reducing the merged levels to compact levels needs " +
+                      std::to_string((kSpillFixedBytes + 8 * kSpillLeastSortBytes) >> 20) +
+                      " MiB at least, more than the " + std::to_string(options.memoryLimit >> 20) +
+                      " MiB --memory leaves it (3/4); give more --memory");
+    return compactSpilling(depth, plain, options);
+  }
   const int threads = std::max(1, options.threads);
   CompactedDag out;
   out.levels.resize(size_t(count));
@@ -437,7 +1151,7 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
       }
       file.write({reinterpret_cast<const uint8_t*>(stored.data()), stored.size() * 8});
       out.levels[size_t(below)] = file.commit(leaves.size());
-      leaves = {};
+      freeVector(leaves);
     } else {
       referenceOf = writeInterior(pending, folded.level, options.group, 0, referenceOf, file);
       out.levels[size_t(below)] = file.commit(pending.level.nodeCount());

@@ -28,9 +28,16 @@ struct CompactStageOptions {
   std::function<std::string(int)> levelPath;  // the file for compact level g
   std::function<void(int)> onLevel;           // after each level is reduced (crash points)
   int threads = 1;                            // for the classes of a level's nodes
-  // What the stage's vectors may hold (MemoryPlan::compactLevels); past it,
-  // Error (Limit) naming the level and the memory it needed.
+  // What the stage's vectors may hold (MemoryPlan::compactLevels). When the
+  // in-memory reduction could take more, the stage spills: the same steps as
+  // external sorts, their runs in unlinked files named by `spillPath`.
+  // Error (Limit) only below what the spilling needs (16 MiB).
   uint64_t memoryLimit = UINT64_MAX;
+  std::function<std::string(const std::string&)> spillPath;  // a work file of that name
+  bool spill = false;                                        // spill whatever the limit (tests)
+  // What each sort holds before it writes a run when spilling; 0: a quarter
+  // of what memoryLimit leaves the sorts. Tests set it small (many runs).
+  uint64_t spillSortBytes = 0;
   // Checked at each level (Error Cancelled); none: never.
   const Interrupter* interrupter = nullptr;
 };

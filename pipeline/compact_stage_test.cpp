@@ -133,11 +133,13 @@ TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
 }
 
 // The stage on its own, over levels in memory: the levels of encodeCompact
-// (the in-memory reduction), and a clear Limit error past its memory.
-TEST_F(CompactBuild, StageGivesTheInMemoryEncodingAndHoldsItsLimit) {
+// (the in-memory reduction), in memory and spilling to disk at limits below
+// the in-memory need (the least one merges its runs in rounds), and a clear
+// Limit error below what the spilling needs.
+TEST_F(CompactBuild, StageGivesTheInMemoryEncodingInMemoryAndSpilling) {
   BuildOptions o;
   o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
-  o.depth = 8;
+  o.depth = 10;
   o.output = scratch("stage.svdag");
   buildInMemory(o);
   const SvdagFile file = SvdagFile::open(o.output);
@@ -151,23 +153,37 @@ TEST_F(CompactBuild, StageGivesTheInMemoryEncodingAndHoldsItsLimit) {
                    {},
                    dag.leaves.size()});
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
+    const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
     CompactStageOptions options;
     options.group = group;
     options.threads = 2;
     options.levelPath = [&](int g) { return scratch("stage-level-" + std::to_string(g)); };
-    const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
-    const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
-    ASSERT_EQ(compacted.levels.size(), expected.levels.size());
-    for (size_t l = 0; l < expected.levels.size(); ++l) {
-      const auto bytes = bytesOf(compacted.levels[l].file);
-      EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
-          << "level " << l << ", group " << groupSize(group);
-      EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
+    options.spillPath = [&](const std::string& name) { return scratch("stage-" + name); };
+    const CompactedDag inMemory = compactMergedLevels(dag.depth, plain, options);
+    // In memory; spilling at the least limit that allows it; spilling in
+    // runs of 64 KiB, merged two at a time in rounds.
+    for (const uint64_t sortBytes : {uint64_t{1}, uint64_t{0}, uint64_t{64} << 10}) {
+      options.spill = sortBytes != 1;
+      options.spillSortBytes = sortBytes == 1 ? 0 : sortBytes;
+      options.memoryLimit = options.spill ? uint64_t{16} << 20 : UINT64_MAX;
+      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+      EXPECT_LE(compacted.peakBytes, options.memoryLimit);
+      EXPECT_EQ(compacted.nodes, inMemory.nodes);
+      const uint64_t limit = options.memoryLimit;
+      ASSERT_EQ(compacted.levels.size(), expected.levels.size());
+      for (size_t l = 0; l < expected.levels.size(); ++l) {
+        const auto bytes = bytesOf(compacted.levels[l].file);
+        EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
+            << "level " << l << ", group " << groupSize(group) << ", limit " << limit;
+        EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
+      }
     }
-    options.memoryLimit = compacted.peakBytes - 1;
+    options.memoryLimit = inMemory.peakBytes / 2;  // below the in-memory need, and 16 MiB
+    options.spill = false;
+    options.spillSortBytes = 0;
     try {
       compactMergedLevels(dag.depth, plain, options);
-      ADD_FAILURE() << "a limit below the stage's need was not refused";
+      ADD_FAILURE() << "a limit below the spilling's need was not refused";
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), ErrorKind::Limit);
       EXPECT_NE(std::string(e.what()).find("give more --memory"), std::string::npos) << e.what();

@@ -551,6 +551,7 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
   CompactStageOptions options;
   options.group = SymmetryGroup(c.options.symmetry);
   options.levelPath = [&](int g) { return c.work.scratch("compact-" + std::to_string(g)); };
+  options.spillPath = [&](const std::string& name) { return c.work.scratch(name); };
   options.onLevel = afterEachLevel(c, "compact-level", "reducing");
   options.threads = c.threads;
   options.memoryLimit = c.memory.compactLevels;

@@ -110,6 +110,8 @@ add_test(NAME side_file_swap
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/side_file_swap_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
 add_test(NAME compact_build
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_build_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME compact_spill
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/compact_spill_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME cancel_resumes
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cancel_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME build_limits
