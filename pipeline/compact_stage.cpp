@@ -1062,13 +1062,14 @@ CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
   out.peakBytes = space.peak + kSpillFixedBytes;
   return out;
 }
-// At least what the in-memory path's vectors would hold at once, at its
-// largest level, were every plain node its own class (classes are fewer,
-// never more): within the limit, the stage reduces in memory; past it, it
-// spills. Per plain node of the level reduced (P, W words) and of the one
-// below (P1, W1): its map and bitmap, the folded nodes and children, the
-// table, the ids, the sort and ranks; the level below waiting and its
-// encoding's order, offsets and counts; the references two levels down.
+// At least what the in-memory path's vectors would hold at once, were
+// every plain node its own class (classes are fewer, never more): within
+// the limit the stage reduces in memory, past it it spills. A level of P
+// plain nodes (W words) over one of P1 (W1), P2 below that, in its three
+// phases: folded (the map below, the level waiting below, the folded nodes,
+// the table, the ids and bitmap), sorted (the table gone, the sort and the
+// ranks), and the level below encoded (this level's map, its folded nodes,
+// the stored order, offsets and counts of the level below).
 uint64_t inMemoryBound(const std::vector<LevelSource>& plain) {
   const size_t count = plain.size();
   auto words = [&](size_t g) {
@@ -1076,19 +1077,35 @@ uint64_t inMemoryBound(const std::vector<LevelSource>& plain) {
     return (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
   };
   auto folded = [&](uint64_t p, uint64_t w) { return 21 * p + 8 * (w > p ? w - p : 0); };
-  const uint64_t leaves = plain.back().nodes;
-  uint64_t most = 41 * leaves;  // reduceLeaves: masks, least, stabilizers, distinct, map
+  uint64_t most =
+      41 * plain.back().nodes;  // reduceLeaves: masks, least, stabilizers, distinct, map
   for (size_t g = 0; g + 1 < count; ++g) {
     const uint64_t p = plain[g].nodes, w = words(g), p1 = plain[g + 1].nodes;
     const bool aboveLeaves = g + 2 == count;
     const uint64_t w1 = aboveLeaves ? 0 : words(g + 1);
     const uint64_t p2 = aboveLeaves ? 0 : plain[g + 2].nodes;
-    const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 8 * p / 3 + 8));
-    const uint64_t below = 13 * p1 + w1 / 4 + (aboveLeaves ? 8 * p1 : folded(p1, w1));
-    most = std::max(
-        most, folded(p, w) + table + 25 * p + w / 4 + below + 32 * p1 + 8 * p2 + 8 * leaves + 4096);
+    const uint64_t waiting = aboveLeaves ? 8 * p1 : folded(p1, w1);
+    const uint64_t common =
+        13 * p1 + w1 / 4 + waiting + 8 * p2 + 5 * p + w / 4 + folded(p, w) + 4096;
+    const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 4 * p / 3 + 4));
+    const uint64_t encoded = 13 * p + w / 4 + folded(p, w) + waiting + 8 * p2 + 32 * p1;
+    most = std::max({most, common + table, common + 20 * p, encoded});
   }
   return most;
+}
+
+// At most what the spilled runs of one level take on disk at once: its
+// nodes' fold records, their children's records (the references and their
+// classes), twice over while runs are merged in rounds into a second file.
+uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
+  uint64_t most = 0;
+  for (const LevelSource& level : plain) {
+    const uint64_t words =
+        (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
+    most = std::max(most, 2 * (sizeof(FoldRecord) * level.nodes +
+                               (sizeof(ChildReference) + sizeof(ResolvedChild)) * words));
+  }
+  return most + (uint64_t{1} << 20);
 }
 
 }  // namespace
@@ -1109,6 +1126,7 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
                       std::to_string((kSpillFixedBytes + 8 * kSpillLeastSortBytes) >> 20) +
                       " MiB at least, more than the " + std::to_string(options.memoryLimit >> 20) +
                       " MiB --memory leaves it (3/4); give more --memory");
+    if (options.beforeSpilling) options.beforeSpilling(spillDiskBound(plain));
     return compactSpilling(depth, plain, options);
   }
   const int threads = std::max(1, options.threads);

@@ -34,7 +34,10 @@ struct CompactStageOptions {
   // Error (Limit) only below what the spilling needs (16 MiB).
   uint64_t memoryLimit = UINT64_MAX;
   std::function<std::string(const std::string&)> spillPath;  // a work file of that name
-  bool spill = false;                                        // spill whatever the limit (tests)
+  // Called with the most the spilled runs may take on disk, before the
+  // stage spills (the build's free-space and --max-disk checks); none: not checked.
+  std::function<void(uint64_t)> beforeSpilling;
+  bool spill = false;  // spill whatever the limit (tests)
   // What each sort holds before it writes a run when spilling; 0: a quarter
   // of what memoryLimit leaves the sorts. Tests set it small (many runs).
   uint64_t spillSortBytes = 0;

@@ -552,6 +552,11 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
   options.group = SymmetryGroup(c.options.symmetry);
   options.levelPath = [&](int g) { return c.work.scratch("compact-" + std::to_string(g)); };
   options.spillPath = [&](const std::string& name) { return c.work.scratch(name); };
+  options.beforeSpilling = [&](uint64_t bytes) {
+    checkFreeSpace(c.work.root(), plainBytes + bytes, "before spilling the compact stage's runs");
+    checkDiskLimit(c.options.maxDisk, filesBytes({c.work.bins()}) + plainBytes, plainBytes + bytes,
+                   "before spilling the compact stage's runs");
+  };
   options.onLevel = afterEachLevel(c, "compact-level", "reducing");
   options.threads = c.threads;
   options.memoryLimit = c.memory.compactLevels;
