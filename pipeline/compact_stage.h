@@ -11,7 +11,8 @@
 // folded and sorted. The stored order of a level depends on the references
 // the level above makes, so a level is encoded once the one above it is
 // reduced: memory holds two reduced levels and one level's map from plain
-// node to class, never the DAG.
+// node to class, never the DAG; past its share of --memory, not even those:
+// the same steps run as external sorts whose runs are spilled to disk.
 #include <cstdint>
 #include <functional>
 #include <string>
