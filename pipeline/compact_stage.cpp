@@ -568,6 +568,7 @@ class SpillSorter {
   }
   size_t fanIn() const { return size_t(std::max<uint64_t>(2, space_.readBytes / kMinRunBuffer)); }
   void openReaders(size_t from, size_t to) {
+    if (from == to) return;  // nothing was pushed
     const size_t each = size_t(space_.readBytes / sizeof(T) / (to - from));
     space_.hold(space_.readBytes);
     held_ = true;

@@ -45,6 +45,9 @@ class CompactBuild : public ::testing::Test {
         fs::remove_all(entry.path(), error);
   }
 
+  // The stage alone at `depth` (StageGivesTheInMemoryEncodingInMemoryAndSpilling).
+  void expectStageBytes(int depth);
+
   // The plain file converted, then the compact build at every tile depth
   // down to 1/512 of the grid, on 1 and 2 threads: the same bytes.
   void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group) {
@@ -136,11 +139,16 @@ TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
 // (the in-memory reduction), in memory and spilling to disk at limits below
 // the in-memory need (the least one merges its runs in rounds), and a clear
 // Limit error below what the spilling needs.
+// Depths 3 and 4: the root directly above the leaves, and one level between.
 TEST_F(CompactBuild, StageGivesTheInMemoryEncodingInMemoryAndSpilling) {
+  for (int depth : {3, 4, 10}) expectStageBytes(depth);
+}
+
+void CompactBuild::expectStageBytes(int depth) {
   BuildOptions o;
   o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
-  o.depth = 10;
-  o.output = scratch("stage.svdag");
+  o.depth = depth;
+  o.output = scratch("stage-" + std::to_string(depth) + ".svdag");
   buildInMemory(o);
   const SvdagFile file = SvdagFile::open(o.output);
   const DagView& dag = file.contents().dag;
@@ -174,7 +182,8 @@ TEST_F(CompactBuild, StageGivesTheInMemoryEncodingInMemoryAndSpilling) {
       for (size_t l = 0; l < expected.levels.size(); ++l) {
         const auto bytes = bytesOf(compacted.levels[l].file);
         EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
-            << "level " << l << ", group " << groupSize(group) << ", limit " << limit;
+            << "depth " << depth << ", level " << l << ", group " << groupSize(group) << ", limit "
+            << limit;
         EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
       }
     }
