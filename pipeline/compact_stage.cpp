@@ -403,7 +403,7 @@ std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const SymLevel& a
 
 // ---- The spilling path: the same reduction and bytes, every level-sized
 // structure held as sorted runs in unlinked files of the work directory
-// (docs/compact.md, "Out of core"). Each step is a stream of fixed-size
+// (docs/compact.md, "Spilling past the share"). Each step is a stream of fixed-size
 // records into an external sort, merged into the next step in order.
 
 // The memory the spilling path's buffers share: what each sort may hold
