@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <memory>
 #include <numeric>
+#include <optional>
 
 #include "core/error.h"
 #include "formats/compact.h"
@@ -1009,7 +1010,14 @@ constexpr uint64_t kSpillFixedBytes = uint64_t{8} << 20;
 constexpr uint64_t kSpillLeastSortBytes = uint64_t{1} << 20;
 
 CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
-                             const CompactStageOptions& options) {
+                             const CompactStageOptions& options, int reported) {
+  // The levels the in-memory path reported before it gave up are not reported twice.
+  auto onLevel = [&](int g) {
+    if (reported > 0)
+      --reported;
+    else if (options.onLevel)
+      options.onLevel(g);
+  };
   const int count = depth - 1;
   const Interrupter& interrupter =
       options.interrupter ? *options.interrupter : Interrupter::never();
@@ -1026,7 +1034,7 @@ CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
   std::unique_ptr<SpilledMap> map =
       spillLeaves(plain.back(), options.group, threads, space, *leaves);
   out.nodes += leaves->count();
-  if (options.onLevel) options.onLevel(count - 1);
+  onLevel(count - 1);
   std::unique_ptr<SpilledValues> referenceOf;
   std::unique_ptr<ClassFile> pending;
   for (int g = count - 2; g >= 0; --g) {
@@ -1048,7 +1056,7 @@ CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
     }
     pending = std::move(folded);
     malloc_trim(0);  // the level's sorts freed their buffers; the heap gives them back
-    if (options.onLevel) options.onLevel(g);
+    onLevel(g);
   }
   MapRecord root{}, extra{};
   if (!pending || pending->count() != 1 || !map->next(root) || map->next(extra))
@@ -1063,36 +1071,24 @@ CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
   out.peakBytes = space.peak + kSpillFixedBytes;
   return out;
 }
-// At least what the in-memory path's vectors would hold at once, were
-// every plain node its own class (classes are fewer, never more): within
-// the limit the stage reduces in memory, past it it spills. A level of P
-// plain nodes (W words) over one of P1 (W1), P2 below that, in its three
-// phases: folded (the map below, the level waiting below, the folded nodes,
-// the table, the ids and bitmap), sorted (the table gone, the sort and the
-// ranks), and the level below encoded (this level's map, its folded nodes,
-// the stored order, offsets and counts of the level below).
-uint64_t inMemoryBound(const std::vector<LevelSource>& plain) {
-  const size_t count = plain.size();
-  auto words = [&](size_t g) {
-    const LevelSource& level = plain[g];
-    return (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
-  };
-  auto folded = [&](uint64_t p, uint64_t w) { return 21 * p + 8 * (w > p ? w - p : 0); };
-  uint64_t most =
-      41 * plain.back().nodes;  // reduceLeaves: masks, least, stabilizers, distinct, map
-  for (size_t g = 0; g + 1 < count; ++g) {
-    const uint64_t p = plain[g].nodes, w = words(g), p1 = plain[g + 1].nodes;
-    const bool aboveLeaves = g + 2 == count;
-    const uint64_t w1 = aboveLeaves ? 0 : words(g + 1);
-    const uint64_t p2 = aboveLeaves ? 0 : plain[g + 2].nodes;
-    const uint64_t waiting = aboveLeaves ? 8 * p1 : folded(p1, w1);
-    const uint64_t common =
-        13 * p1 + w1 / 4 + waiting + 8 * p2 + 5 * p + w / 4 + folded(p, w) + 4096;
-    const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 4 * p / 3 + 4));
-    const uint64_t encoded = 13 * p + w / 4 + folded(p, w) + waiting + 8 * p2 + 32 * p1;
-    most = std::max({most, common + table, common + 20 * p, encoded});
-  }
-  return most;
+// At least what the in-memory path's vectors would hold at once while it
+// reduces plain level g, were every node of it its own class (classes are
+// fewer, never more), given what it holds of the levels below: the map
+// below, the reduced level waiting below (`waitingNodes` of `waitingBytes`)
+// and the references two levels down. Its phases: folded (the folded nodes,
+// the table, the ids and bitmap), sorted (the table gone, the sort; then the
+// ranks and stabilizers, as large), and the level below encoded (this
+// level's map and folded nodes, the stored order, offsets and counts below).
+uint64_t levelBound(const LevelSource& level, uint64_t mapBytes, uint64_t waitingNodes,
+                    uint64_t waitingBytes, uint64_t referenceBytes) {
+  const uint64_t p = level.nodes;
+  const uint64_t w = (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
+  const uint64_t folded = 21 * p + 8 * (w > p ? w - p : 0);
+  const uint64_t common = mapBytes + waitingBytes + referenceBytes + 5 * p + w / 4 + folded + 4096;
+  const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 4 * p / 3 + 4));
+  const uint64_t encoded =
+      13 * p + w / 4 + folded + waitingBytes + referenceBytes + 32 * waitingNodes;
+  return std::max({common + table, common + 16 * p, encoded});
 }
 
 // At most what the spilled runs of one level take on disk at once: its
@@ -1109,27 +1105,14 @@ uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
   return most + (uint64_t{1} << 20);
 }
 
-}  // namespace
-
-CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plain,
-                                 const CompactStageOptions& options) {
-  const int count = depth - 1;  // levels, the last the leaves
-  if (int(plain.size()) != count)
-    throw Error(ErrorKind::Internal, "compact stage: the merge gave the wrong number of levels");
+// The stage in memory, level by level while each level's bound fits the
+// limit; none as soon as one does not (the spilling path then starts over,
+// not calling onLevel for the first `reported` levels again).
+std::optional<CompactedDag> compactInMemory(const std::vector<LevelSource>& plain,
+                                            const CompactStageOptions& options, int& reported) {
+  const int count = int(plain.size());
   const Interrupter& interrupter =
       options.interrupter ? *options.interrupter : Interrupter::never();
-  // The stages before leave freed heap resident: handed back, it is not counted against --memory.
-  malloc_trim(0);
-  if (options.spill || inMemoryBound(plain) > options.memoryLimit) {
-    if (options.memoryLimit < kSpillFixedBytes + 8 * kSpillLeastSortBytes || !options.spillPath)
-      throw Error(ErrorKind::Limit,
-                  "reducing the merged levels to compact levels needs " +
-                      std::to_string((kSpillFixedBytes + 8 * kSpillLeastSortBytes) >> 20) +
-                      " MiB at least, more than the " + std::to_string(options.memoryLimit >> 20) +
-                      " MiB --memory leaves it (3/4); give more --memory");
-    if (options.beforeSpilling) options.beforeSpilling(spillDiskBound(plain));
-    return compactSpilling(depth, plain, options);
-  }
   const int threads = std::max(1, options.threads);
   CompactedDag out;
   out.levels.resize(size_t(count));
@@ -1137,12 +1120,22 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
   uint64_t peak = 0;
 
   // The leaves; they are written once the level above says their order.
+  if (41 * plain.back().nodes > options.memoryLimit) return std::nullopt;  // reduceLeaves' vectors
   std::vector<uint64_t> leaves = reduceLeaves(plain.back(), options.group, threads, map, peak);
   out.nodes += leaves.size();
-  if (options.onLevel) options.onLevel(count - 1);
   std::vector<uint64_t> referenceOf;  // by canonical index of the level below: leaf or byte
   FoldedLevel pending;                // the reduced level below, not yet written
   for (int g = count - 2; g >= 0; --g) {
+    const uint64_t bound =
+        g + 2 == count
+            ? levelBound(plain[size_t(g)], map.bytes(), leaves.size(), leaves.capacity() * 8, 0)
+            : levelBound(plain[size_t(g)], map.bytes(), pending.level.nodeCount(), pending.bytes(),
+                         referenceOf.capacity() * 8);
+    if (bound > options.memoryLimit) return std::nullopt;
+    if (g + 2 == count && options.onLevel) {
+      options.onLevel(count - 1);  // the leaves, once it is sure they stay in memory
+      ++reported;
+    }
     interrupter.check("while reducing the merged levels");
     FoldedLevel folded =
         reduceInterior(plain[size_t(g)], options.group, g + 2 == count, map, threads, peak);
@@ -1177,6 +1170,7 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
     }
     pending = std::move(folded);
     if (options.onLevel) options.onLevel(g);
+    ++reported;
   }
   if (pending.level.nodeCount() != 1 || map.transform.size() != 1)
     throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
@@ -1187,6 +1181,31 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
   out.levels[0] = file.commit(1);
   out.peakBytes = peak;
   return out;
+}
+
+}  // namespace
+
+CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plain,
+                                 const CompactStageOptions& options) {
+  const int count = depth - 1;  // levels, the last the leaves
+  if (int(plain.size()) != count)
+    throw Error(ErrorKind::Internal, "compact stage: the merge gave the wrong number of levels");
+  // The stages before leave freed heap resident: handed back, it is not counted against --memory.
+  malloc_trim(0);
+  int reported = 0;  // levels the in-memory path handed to onLevel
+  if (!options.spill) {
+    std::optional<CompactedDag> out = compactInMemory(plain, options, reported);
+    if (out) return std::move(*out);
+    malloc_trim(0);  // what the in-memory path held is freed: the spilling path has it
+  }
+  if (options.memoryLimit < kSpillFixedBytes + 8 * kSpillLeastSortBytes || !options.spillPath)
+    throw Error(ErrorKind::Limit,
+                "reducing the merged levels to compact levels needs " +
+                    std::to_string((kSpillFixedBytes + 8 * kSpillLeastSortBytes) >> 20) +
+                    " MiB at least, more than the " + std::to_string(options.memoryLimit >> 20) +
+                    " MiB --memory leaves it (3/4); give more --memory");
+  if (options.beforeSpilling) options.beforeSpilling(spillDiskBound(plain));
+  return compactSpilling(depth, plain, options, reported);
 }
 
 }  // namespace svodag

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <numeric>
 
 #include "core/error.h"
 #include "core/symmetry.h"
@@ -174,7 +175,12 @@ void CompactBuild::expectStageBytes(int depth) {
       options.spill = sortBytes != 1;
       options.spillSortBytes = sortBytes == 1 ? 0 : sortBytes;
       options.memoryLimit = options.spill ? uint64_t{16} << 20 : UINT64_MAX;
+      std::vector<int> reported;  // each level once, from the leaves up (the crash points)
+      options.onLevel = [&](int g) { reported.push_back(g); };
       const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+      std::vector<int> levels(size_t(dag.depth - 1));
+      std::iota(levels.rbegin(), levels.rend(), 0);
+      EXPECT_EQ(reported, levels);
       EXPECT_LE(compacted.peakBytes, options.memoryLimit);
       EXPECT_EQ(compacted.nodes, inMemory.nodes);
       const uint64_t limit = options.memoryLimit;
