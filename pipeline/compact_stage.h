@@ -11,7 +11,8 @@
 // folded and sorted. The stored order of a level depends on the references
 // the level above makes, so a level is encoded once the one above it is
 // reduced: memory holds two reduced levels and one level's map from plain
-// node to class, never the DAG.
+// node to class, never the DAG; past its share of --memory, not even those:
+// the same steps run as external sorts whose runs are spilled to disk.
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -28,9 +29,19 @@ struct CompactStageOptions {
   std::function<std::string(int)> levelPath;  // the file for compact level g
   std::function<void(int)> onLevel;           // after each level is reduced (crash points)
   int threads = 1;                            // for the classes of a level's nodes
-  // What the stage's vectors may hold (MemoryPlan::compactLevels); past it,
-  // Error (Limit) naming the level and the memory it needed.
+  // What the stage's vectors may hold (MemoryPlan::compactLevels). When the
+  // in-memory reduction could take more, the stage spills: the same steps as
+  // external sorts, their runs in unlinked files named by `spillPath`.
+  // Error (Limit) only below what the spilling needs (16 MiB).
   uint64_t memoryLimit = UINT64_MAX;
+  std::function<std::string(const std::string&)> spillPath;  // a work file of that name
+  // Called with the most the spilled runs may take on disk, before the
+  // stage spills (the build's free-space and --max-disk checks); none: not checked.
+  std::function<void(uint64_t)> beforeSpilling;
+  bool spill = false;  // spill whatever the limit (tests)
+  // What each sort holds before it writes a run when spilling; 0: a quarter
+  // of what memoryLimit leaves the sorts. Tests set it small (many runs).
+  uint64_t spillSortBytes = 0;
   // Checked at each level (Error Cancelled); none: never.
   const Interrupter* interrupter = nullptr;
 };
