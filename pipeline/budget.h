@@ -28,7 +28,8 @@ struct MemoryPlan {
   // tiles' half is split, a quarter each. 0 without colour.
   uint64_t textures = 0;
   // --encoding compact: the reduction of the merged levels (two reduced
-  // levels and one level's map at a time, pipeline/compact_stage.h). It runs
+  // levels and one level's map at a time, or sorted runs on disk past this
+  // share, pipeline/compact_stage.h). It runs
   // alone after the merge, so it may take what the tiles and the merge took.
   uint64_t compactLevels = 0;
 
