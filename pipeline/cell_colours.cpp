@@ -7,6 +7,7 @@
 #include <bit>
 #include <cerrno>
 #include <cstring>
+#include <memory>
 
 #include "core/error.h"
 #include "formats/file_io.h"
@@ -73,87 +74,172 @@ void appendSrgb(const std::vector<Linear16>& colours, std::vector<uint8_t>& out)
     for (uint16_t v : c) *to++ = srgb[v];
 }
 
+namespace {
+
+// The tile's cells summed level by level in one walk over its octants (in
+// Morton order, so each cell's children come together): a cell's sum is
+// finished when the walk leaves it, coded to sRGB then (a cell with a known
+// voxel) or noted to take its parent's code (one without), and added to its
+// parent. Only the codes are kept, 3 bytes a cell: what the file holds.
+class TileCellCoder {
+ public:
+  explicit TileCellCoder(int tileDepth)
+      : depth_(tileDepth), codes_(size_t(tileDepth)), open_(size_t(tileDepth)),
+        unknown_(size_t(tileDepth)) {}
+
+  // Level tileDepth: the voxels' codes, written in place by the walk.
+  std::vector<uint8_t>& voxelCodes() { return codes_.back(); }
+  // The voxel `index` has no colour: it takes its octant's, the one being summed.
+  void unknownVoxel(uint64_t index) {
+    unknown_.back().push_back({index, octants()});
+  }
+  // Opens the octant of key `octant` (inside the tile): the cells above it
+  // that the walk leaves are finished first.
+  void openOctant(uint64_t octant) {
+    const int octantLevel = depth_ - 1;
+    if (started_) {
+      int changed = octantLevel;  // the highest level whose cell is another
+      for (int l = 1; l < octantLevel; ++l)
+        if (octant >> (3 * (octantLevel - l)) != open_[size_t(l)].key) {
+          changed = l;
+          break;
+        }
+      for (int l = octantLevel - 1; l >= changed; --l) finish(l);
+      for (int l = changed; l < octantLevel; ++l)
+        open_[size_t(l)] = {.key = octant >> (3 * (octantLevel - l))};
+    } else {
+      for (int l = 1; l < octantLevel; ++l)
+        open_[size_t(l)] = {.key = octant >> (3 * (octantLevel - l))};
+      started_ = true;
+    }
+    open_[size_t(octantLevel)] = {.key = octant};
+  }
+  // A known voxel of the open octant.
+  void addVoxel(const Linear16& colour) {
+    CellColourSum& cell = open_.back();
+    for (int k = 0; k < 3; ++k) cell.rgb[k] += colour[size_t(k)];
+    ++cell.known;
+  }
+  void closeOctant() { finish(depth_ - 1); }
+
+  // Every cell finished; the root's sums.
+  CellColourSum finishAll() {
+    if (started_)
+      for (int l = depth_ - 2; l >= 1; --l) finish(l);
+    return open_[0];
+  }
+  // The unknown cells' codes, from the top down (each its parent's);
+  // `root` the root's code.
+  void fillUnknown(const std::array<uint8_t, 3>& root) {
+    for (size_t l = 0; l < codes_.size(); ++l)
+      for (const Unknown& u : unknown_[l]) {
+        const uint8_t* from = l == 0 ? root.data() : &codes_[l - 1][3 * u.parent];
+        std::memcpy(&codes_[l][3 * u.cell], from, 3);
+      }
+  }
+  // Level l's codes (1 .. tileDepth).
+  const std::vector<uint8_t>& codes(int l) const { return codes_[size_t(l) - 1]; }
+  uint64_t cells(int l) const { return codes(l).size() / 3; }
+
+ private:
+  struct Unknown {
+    uint64_t cell, parent;  // indices on the cell's level and its parent's
+  };
+  uint64_t octants() const { return codes_[size_t(depth_) - 2].size() / 3; }
+
+  // The open cell of level l (1 .. tileDepth - 1) is complete.
+  void finish(int l) {
+    const CellColourSum& cell = open_[size_t(l)];
+    std::vector<uint8_t>& codes = codes_[size_t(l) - 1];
+    const uint64_t index = codes.size() / 3;
+    if (cell.known) {
+      const Linear16 mean = meanOf(cell);
+      const uint8_t* srgb = linear16ToSrgb8Table();
+      codes.insert(codes.end(), {srgb[mean[0]], srgb[mean[1]], srgb[mean[2]]});
+    } else {
+      codes.insert(codes.end(), {0, 0, 0});
+      // The parent open now is the next of its level: its index is that count.
+      const uint64_t parent = l == 1 ? 0 : codes_[size_t(l) - 2].size() / 3;
+      unknown_[size_t(l) - 1].push_back({index, parent});
+    }
+    CellColourSum& parent = open_[size_t(l) - 1];
+    for (int k = 0; k < 3; ++k) parent.rgb[k] += cell.rgb[k];
+    parent.known += cell.known;
+  }
+
+  int depth_;
+  std::vector<std::vector<uint8_t>> codes_;  // per level 1 .. tileDepth (index l - 1)
+  std::vector<CellColourSum> open_;          // per level 0 .. tileDepth - 1: the cell being summed
+  std::vector<std::vector<Unknown>> unknown_;  // per level 1 .. tileDepth (index l - 1)
+  bool started_ = false;
+};
+
+}  // namespace
+
 TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum>& sums,
                              int tileDepth, const std::string& path) {
-  // The tile's levels from its octants up, their keys inside the tile. The
-  // voxels are not kept as cells: one walk over the bricks and the sums
-  // gives the octants' sums and each voxel's sRGB code (a voxel without a
-  // colour is given its octant's below, once the octants have theirs).
-  std::vector<std::vector<CellColourSum>> levels(static_cast<size_t>(tileDepth));
+  // One walk over the bricks and the sums gives each voxel's code and every
+  // cell's above it (TileCellCoder); the unknown take theirs after it.
+  TileCellCoder coder(tileDepth);
   const uint64_t voxelCount = voxels.voxelCount();
-  std::vector<uint8_t> voxelTriples(3 * voxelCount);
-  std::vector<uint64_t> unknown(voxelCount / 64 + 1, 0);  // voxel i without a colour: bit i
+  std::vector<uint8_t>& voxelCodes = coder.voxelCodes();
+  voxelCodes.resize(3 * voxelCount);
   const uint8_t* srgb = linear16ToSrgb8Table();
   {
     const uint64_t octantMask = (uint64_t{1} << (3 * tileDepth - 3)) - 1;
-    std::vector<CellColourSum>& octants = levels.back();
     size_t s = 0;
     uint64_t index = 0;
-    uint8_t* triple = voxelTriples.data();
+    uint8_t* triple = voxelCodes.data();
     for (const Brick& brick : voxels.bricks)
       for (int octant = 0; octant < 8; ++octant) {
         const uint64_t byte = brick.mask >> (8 * octant) & 0xff;
         if (!byte) continue;
-        CellColourSum cell{.key = (brick.key << 3 | uint64_t(octant)) & octantMask};
+        coder.openOctant((brick.key << 3 | uint64_t(octant)) & octantMask);
         for (uint64_t bits = byte << (8 * octant); bits; bits &= bits - 1, ++index, triple += 3) {
           const uint64_t key = brick.key << 6 | uint64_t(std::countr_zero(bits));
           while (s < sums.size() && sums[s].key < key) ++s;
           if (s < sums.size() && sums[s].key == key) {
-            const std::array<uint16_t, 3> colour = meanColour(sums[s]);
-            for (int k = 0; k < 3; ++k) {
-              cell.rgb[k] += colour[size_t(k)];
-              triple[k] = srgb[colour[size_t(k)]];
-            }
-            ++cell.known;
+            const Linear16 colour = meanColour(sums[s]);
+            coder.addVoxel(colour);
+            for (int k = 0; k < 3; ++k) triple[k] = srgb[colour[size_t(k)]];
           } else {
-            unknown[index / 64] |= uint64_t{1} << (index % 64);
+            coder.unknownVoxel(index);
           }
         }
-        octants.push_back(cell);
+        coder.closeOctant();
       }
   }
-  for (int l = tileDepth - 1; l > 0; --l) levels[size_t(l) - 1] = parentSums(levels[size_t(l)]);
   TileColours out;
-  out.root = levels[0].at(0);
-  const uint32_t header[2] = {uint32_t(tileDepth), out.root.known ? 1u : 0u};
-  std::vector<uint8_t> bytes(kTileColourMagic, kTileColourMagic + 8);
-  bytes.insert(bytes.end(), reinterpret_cast<const uint8_t*>(header),
-               reinterpret_cast<const uint8_t*>(header) + sizeof header);
-  for (int l = 1; l <= tileDepth; ++l) {
-    const uint64_t cells = l == tileDepth ? voxelCount : levels[size_t(l)].size();
-    bytes.insert(bytes.end(), reinterpret_cast<const uint8_t*>(&cells),
-                 reinterpret_cast<const uint8_t*>(&cells) + 8);
-  }
+  out.root = coder.finishAll();
   if (out.root.known) {
-    std::vector<Linear16> above = {meanOf(out.root)};
-    for (int l = 1; l < tileDepth; ++l) {
-      std::vector<Linear16> colours = cellColours(levels[size_t(l)], levels[size_t(l) - 1], above);
-      levels[size_t(l) - 1] = {};
-      appendSrgb(colours, bytes);
-      above = std::move(colours);
-    }
-    // The voxels without a colour take their octant's (`above`, in the
-    // walk's order).
-    uint64_t index = 0;
-    size_t octant = 0;
-    for (const Brick& brick : voxels.bricks)
-      for (int o = 0; o < 8; ++o) {
-        const int n = std::popcount(brick.mask >> (8 * o) & 0xff);
-        if (!n) continue;
-        for (int v = 0; v < n; ++v, ++index)
-          if (unknown[index / 64] >> (index % 64) & 1)
-            for (int k = 0; k < 3; ++k)
-              voxelTriples[3 * index + size_t(k)] = srgb[above[octant][size_t(k)]];
-        ++octant;
-      }
-    bytes.insert(bytes.end(), voxelTriples.begin(), voxelTriples.end());
+    const Linear16 root = meanOf(out.root);
+    coder.fillUnknown({srgb[root[0]], srgb[root[1]], srgb[root[2]]});
   }
+  // The header, then (when a voxel is known) each level's codes.
+  std::vector<uint8_t> header(kTileColourMagic, kTileColourMagic + 8);
+  const uint32_t fields[2] = {uint32_t(tileDepth), out.root.known ? 1u : 0u};
+  header.insert(header.end(), reinterpret_cast<const uint8_t*>(fields),
+                reinterpret_cast<const uint8_t*>(fields) + sizeof fields);
+  for (int l = 1; l <= tileDepth; ++l) {
+    const uint64_t cells = coder.cells(l);
+    header.insert(header.end(), reinterpret_cast<const uint8_t*>(&cells),
+                  reinterpret_cast<const uint8_t*>(&cells) + 8);
+  }
+  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
+                                                                        XXH3_freeState);
+  XXH3_64bits_reset(state.get());
   // Unflushed, like the tile's DAG: its checksum is checked before reuse.
   AtomicFileWriter file(path, false);
-  file.write(bytes.data(), bytes.size());
+  const auto put = [&](const std::vector<uint8_t>& bytes) {
+    file.write(bytes.data(), bytes.size());
+    XXH3_64bits_update(state.get(), bytes.data(), bytes.size());
+    out.bytes += bytes.size();
+  };
+  put(header);
+  if (out.root.known)
+    for (int l = 1; l <= tileDepth; ++l) put(coder.codes(l));
   file.commit();
-  out.bytes = bytes.size();
-  out.checksum = XXH3_64bits(bytes.data(), bytes.size());
+  out.checksum = XXH3_64bits_digest(state.get());
   return out;
 }
 
