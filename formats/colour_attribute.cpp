@@ -5,6 +5,10 @@
 #include <cmath>
 #include <cstring>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "core/error.h"
 #include "formats/compact_walk.h"
 
@@ -15,14 +19,16 @@ using namespace colourfile;
 namespace {
 
 // Bits, least significant first in each byte (the compact levels' order),
-// gathered in a word: whole bytes go to `out`, the one being filled stays.
+// gathered in a word and stored 4 bytes at a time into `out` (grown ahead
+// in large steps, trimmed to the bytes written by drain and finish).
 class BitWriter {
  public:
-  explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
-  // Hands every whole byte to `sink` and keeps only the one being filled.
+  explicit BitWriter(std::vector<uint8_t>& out) : out_(out), size_(out.size()) {}
+  // Hands every byte stored so far to `sink` (up to 3 whole bytes may stay
+  // in the word: they come with the next piece).
   void drain(const std::function<void(std::span<const uint8_t>)>& sink) {
-    sink(std::span<const uint8_t>(out_));
-    out_.clear();
+    sink(std::span<const uint8_t>(out_.data(), size_));
+    size_ = 0;
   }
   void put(uint64_t value, int width) {
     if (width > 32) {
@@ -36,23 +42,30 @@ class BitWriter {
   [[gnu::always_inline]] void putNarrow(uint64_t value, int width) {
     pending_ |= (value & ((uint64_t{1} << width) - 1)) << used_;
     used_ += width;
-    while (used_ >= 8) {
-      out_.push_back(uint8_t(pending_));
-      pending_ >>= 8;
-      used_ -= 8;
+    if (used_ >= 32) {
+      if (out_.size() < size_ + 4) out_.resize(std::max<size_t>(2 * out_.size(), size_ + 4096));
+      const uint32_t word = uint32_t(pending_);
+      std::memcpy(out_.data() + size_, &word, 4);
+      size_ += 4;
+      pending_ >>= 32;
+      used_ -= 32;
     }
   }
-  // The byte being filled, its unused bits zero.
+  // The bytes still in the word, the last one's unused bits zero; `out`
+  // holds exactly the bytes not yet drained.
   void finish() {
-    if (used_) out_.push_back(uint8_t(pending_));
+    out_.resize(size_);
+    for (; used_ > 0; used_ -= 8, pending_ >>= 8) out_.push_back(uint8_t(pending_));
+    size_ = out_.size();
     pending_ = 0;
     used_ = 0;
   }
 
  private:
   std::vector<uint8_t>& out_;
-  uint64_t pending_ = 0;  // bits not yet in a whole byte
-  int used_ = 0;          // how many
+  size_t size_;           // the bytes of `out_` stored
+  uint64_t pending_ = 0;  // bits not yet stored
+  int used_ = 0;          // how many (under 32 between calls)
 };
 
 // `width` (<= 64) bits from bit `bit` of `bytes`. Bits past the end read as
@@ -135,27 +148,70 @@ struct BlockRange {
 
 BlockRange rangeOf(std::span<const Srgb8> values) {
   BlockRange r;
-  for (const Srgb8& v : values)
+  size_t at = 0;
+#if defined(__SSE2__)
+  // 16 values (48 bytes) at a time: loads at bytes 0, 15, 30 and 33 (the
+  // last shifted down from 32) put 5 whole triples in lanes 0..14 each, so
+  // lane j holds channel j % 3; then the triples fold into lanes 0..2.
+  static_assert(sizeof(Srgb8) == 3);
+  if (values.size() >= 16) {
+    const auto* bytes = reinterpret_cast<const uint8_t*>(values.data());
+    __m128i lo = _mm_set1_epi8(char(0xff)), hi = _mm_setzero_si128();
+    for (; at + 16 <= values.size(); at += 16) {
+      const uint8_t* p = bytes + 3 * at;
+      const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+      const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 15));
+      const __m128i c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 30));
+      const __m128i d =
+          _mm_srli_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 32)), 1);
+      lo = _mm_min_epu8(lo, _mm_min_epu8(_mm_min_epu8(a, b), _mm_min_epu8(c, d)));
+      hi = _mm_max_epu8(hi, _mm_max_epu8(_mm_max_epu8(a, b), _mm_max_epu8(c, d)));
+    }
+    // Lanes 0..2 over lanes 0..14 (lane 15 never reaches them): j, j+3,
+    // then j+6 and j+9 with them, then j+12.
+    const __m128i lo3 = _mm_min_epu8(lo, _mm_srli_si128(lo, 3));
+    lo = _mm_min_epu8(_mm_min_epu8(lo3, _mm_srli_si128(lo3, 6)), _mm_srli_si128(lo, 12));
+    const __m128i hi3 = _mm_max_epu8(hi, _mm_srli_si128(hi, 3));
+    hi = _mm_max_epu8(_mm_max_epu8(hi3, _mm_srli_si128(hi3, 6)), _mm_srli_si128(hi, 12));
+    alignas(16) uint8_t l[16], h[16];
+    _mm_store_si128(reinterpret_cast<__m128i*>(l), lo);
+    _mm_store_si128(reinterpret_cast<__m128i*>(h), hi);
+    for (size_t c = 0; c < 3; ++c) r.lo[c] = l[c], r.hi[c] = h[c];
+  }
+#endif
+  for (; at < values.size(); ++at)
     for (size_t c = 0; c < 3; ++c) {
-      r.lo[c] = std::min(r.lo[c], v[c]);
-      r.hi[c] = std::max(r.hi[c], v[c]);
+      r.lo[c] = std::min(r.lo[c], values[at][c]);
+      r.hi[c] = std::max(r.hi[c], values[at][c]);
     }
   return r;
 }
 
-BlockCode codeBlock(const BlockRange& range, int step) {
-  BlockCode code;
-  for (size_t c = 0; c < 3; ++c) {
-    const uint8_t lo = range.lo[c], hi = range.hi[c];
-    const int levels = (hi - lo) / step + 1;
-    // The grid of steps centred on [lo, hi] (bounded error): the values sit
-    // mid-step, not all at its bottom, so a flat block decodes to its middle.
-    const int slack = levels * step - 1 - (hi - lo);
-    code.base[c] = uint8_t(lo - std::min(int(lo), slack / 2));
-    code.width[c] = std::bit_width(unsigned(levels - 1));
+// A block's coding for one step, from tables over a channel's range
+// hi - lo: the residuals' width, how far below lo the grid starts (before
+// the clamp at 0), and a residual's quantised value (no division per value).
+struct BlockCoder {
+  explicit BlockCoder(int step) {
+    for (int range = 0; range < 256; ++range) {
+      const int levels = range / step + 1;
+      width[size_t(range)] = uint8_t(std::bit_width(unsigned(levels - 1)));
+      // The grid of steps centred on [lo, hi] (bounded error): the values sit
+      // mid-step, not all at its bottom, so a flat block decodes to its middle.
+      below[size_t(range)] = uint8_t((levels * step - 1 - range) / 2);
+      quantised[size_t(range)] = uint8_t(range / step);
+    }
   }
-  return code;
-}
+  BlockCode code(const BlockRange& range) const {
+    BlockCode code;
+    for (size_t c = 0; c < 3; ++c) {
+      const uint8_t lo = range.lo[c], d = uint8_t(range.hi[c] - lo);
+      code.base[c] = uint8_t(lo - std::min(lo, below[d]));
+      code.width[c] = width[d];
+    }
+    return code;
+  }
+  std::array<uint8_t, 256> width{}, below{}, quantised{};
+};
 
 uint64_t blockBits(const BlockCode& code, uint64_t values) {
   return kBlockHeaderBits + values * uint64_t(code.width[0] + code.width[1] + code.width[2]);
@@ -316,67 +372,89 @@ std::vector<uint8_t> encodeCounts(const CellCounts& counts, int level) {
   return out;
 }
 
-CountSections encodeCountSections(const DagView& dag,
-                                  const std::function<void(int)>& doneWithLevel) {
-  const int depth = dag.depth;
+namespace {
+
+// The count sections made bottom-up in their final widths, over either
+// layout: `dag` walks a level's nodes in stored order (node(position),
+// then child(position of the child on the level below) for each child) and
+// says of a node on the level below how many children it has (interior) or
+// what its mask is (the bricks); `positions(l)` bounds level l's positions.
+template <class Dag>
+CountSections countSectionsOf(int depth, const Dag& dag,
+                              const std::function<void(int)>& doneWithLevel) {
   const int brickLevel = depth - 2;
   CountSections out;
   out.sections.resize(size_t(brickLevel));
-  // Of the child level (interior): bit w set when word w starts a node, and
-  // per 64 words the starts before (a reference's node index).
+  // Of the child level (interior): bit p set when position p starts a node,
+  // and per 64 positions the starts before (a reference's node index).
   std::vector<uint64_t> starts, startsBefore;
   std::vector<uint8_t> childWidths;
   std::vector<uint64_t> childFieldBits;
   uint64_t childRecordBits = 0;
   std::vector<uint64_t> sums;
   for (int l = brickLevel - 1; l >= 0; --l) {
-    const auto words = dag.interior[size_t(l)];
     const int n = depth - l - 1;  // stored fields: levels l+2 .. depth
     const bool childIsLeaf = l + 1 == brickLevel;
-    const std::span<const uint32_t> childWords =
-        childIsLeaf ? std::span<const uint32_t>() : dag.interior[size_t(l) + 1];
-    const std::span<const uint8_t> childSection =
+    const std::span<const uint8_t> childRecords =
         childIsLeaf ? std::span<const uint8_t>()
-                    : std::span<const uint8_t>(out.sections[size_t(l) + 1]);
-    const uint64_t childHeader = 8 + (uint64_t(n - 1) + 7) / 8 * 8;
-    // The node's cells of levels l+2 .. depth into sums[0 .. n).
-    const auto sumNode = [&](size_t at, int children) {
-      sums.assign(size_t(n), 0);
-      for (int c = 0; c < children; ++c) {
-        const uint32_t ref = words[at + 1 + size_t(c)];
-        if (childIsLeaf) {
-          const uint64_t mask = dag.leaves[ref];
-          sums[0] += occupiedOctants(mask);
-          sums[1] += uint64_t(std::popcount(mask));
-          continue;
-        }
-        sums[0] += uint64_t(std::popcount(childMaskOf(childWords[ref])));
-        const uint64_t before = starts[ref >> 6] & ((uint64_t{1} << (ref & 63)) - 1);
-        const uint64_t node = startsBefore[ref >> 6] + uint64_t(std::popcount(before));
-        for (int f = 0; f + 1 < n; ++f)
-          sums[size_t(f) + 1] +=
-              readBits(childSection.subspan(size_t(childHeader)),
-                       node * childRecordBits + childFieldBits[size_t(f)], childWidths[size_t(f)]);
+                    : std::span<const uint8_t>(out.sections[size_t(l) + 1])
+                          .subspan(size_t(8 + (uint64_t(n - 1) + 7) / 8 * 8));
+    // A child's cells of levels l+2 .. depth added to sums[0 .. n).
+    const auto addChild = [&](uint64_t child) {
+      if (childIsLeaf) {
+        const uint64_t mask = dag.leafMask(child);
+        sums[0] += occupiedOctants(mask);
+        sums[1] += uint64_t(std::popcount(mask));
+        return;
       }
+      sums[0] += dag.childrenOf(l + 1, child);
+      const uint64_t before = starts[child >> 6] & ((uint64_t{1} << (child & 63)) - 1);
+      const uint64_t node = startsBefore[child >> 6] + uint64_t(std::popcount(before));
+      for (int f = 0; f + 1 < n; ++f)
+        sums[size_t(f) + 1] += readBits(childRecords, node * childRecordBits + childFieldBits[size_t(f)],
+                                        childWidths[size_t(f)]);
+    };
+    // Every node's sums, to `done` in stored order.
+    const auto eachNode = [&](auto&& done) {
+      bool open = false;
+      dag.walk(
+          l,
+          [&](uint64_t position) {
+            if (open) done();
+            open = true;
+            sums.assign(size_t(n), 0);
+            done.start(position);
+          },
+          addChild);
+      if (open) done();
     };
     std::vector<uint8_t> widths(size_t(n), 1);
-    std::vector<uint64_t> levelStarts(words.size() / 64 + 1, 0);
+    std::vector<uint64_t> levelStarts(dag.positions(l) / 64 + 1, 0);
     if (l == 0) {
-      const int children = std::popcount(childMaskOf(words[0]));
-      sumNode(0, children);
-      out.totals = {1, uint64_t(children)};
-      out.totals.insert(out.totals.end(), sums.begin(), sums.end());
+      struct Root {
+        const std::vector<uint64_t>& sums;
+        CountSections& out;
+        uint64_t children = 0;
+        void start(uint64_t) {}
+        void operator()() {
+          out.totals = {1, children};
+          out.totals.insert(out.totals.end(), sums.begin(), sums.end());
+        }
+      } root{sums, out, dag.childrenOf(0, 0)};
+      eachNode(root);
     } else {
       // Pass 1: the least width of each field; pass 2: the records.
-      for (size_t at = 0; at < words.size();) {
-        const int children = std::popcount(childMaskOf(words[at]));
-        levelStarts[at >> 6] |= uint64_t{1} << (at & 63);
-        sumNode(at, children);
-        for (int f = 0; f < n; ++f)
-          widths[size_t(f)] =
-              std::max<uint8_t>(widths[size_t(f)], uint8_t(std::bit_width(sums[size_t(f)])));
-        at += 1 + size_t(children);
-      }
+      struct Widths {
+        const std::vector<uint64_t>& sums;
+        std::vector<uint8_t>& widths;
+        std::vector<uint64_t>& starts;
+        void start(uint64_t position) { starts[position >> 6] |= uint64_t{1} << (position & 63); }
+        void operator()() {
+          for (size_t f = 0; f < sums.size(); ++f)
+            widths[f] = std::max<uint8_t>(widths[f], uint8_t(std::bit_width(sums[f])));
+        }
+      };
+      eachNode(Widths{sums, widths, levelStarts});
       std::vector<uint8_t>& section = out.sections[size_t(l)];
       section.assign(8 + (size_t(n) + 7) / 8 * 8, 0);
       const uint32_t first = uint32_t(l + 2), levels = uint32_t(n);
@@ -384,12 +462,16 @@ CountSections encodeCountSections(const DagView& dag,
       std::memcpy(section.data() + 4, &levels, 4);
       std::copy(widths.begin(), widths.end(), section.begin() + 8);
       BitWriter bits(section);
-      for (size_t at = 0; at < words.size();) {
-        const int children = std::popcount(childMaskOf(words[at]));
-        sumNode(at, children);
-        for (int f = 0; f < n; ++f) bits.put(sums[size_t(f)], widths[size_t(f)]);
-        at += 1 + size_t(children);
-      }
+      struct Records {
+        const std::vector<uint64_t>& sums;
+        const std::vector<uint8_t>& widths;
+        BitWriter& bits;
+        void start(uint64_t) {}
+        void operator()() {
+          for (size_t f = 0; f < sums.size(); ++f) bits.put(sums[f], widths[f]);
+        }
+      };
+      eachNode(Records{sums, widths, bits});
       bits.finish();
     }
     // This level is the next one's child level; the one below is done with.
@@ -408,12 +490,70 @@ CountSections encodeCountSections(const DagView& dag,
   return out;
 }
 
+// A plain DAG's levels: a position is a word offset (a brick's, its index).
+struct PlainCountLevels {
+  const DagView& dag;
+  uint64_t positions(int l) const { return dag.interior[size_t(l)].size(); }
+  uint64_t leafMask(uint64_t brick) const { return dag.leaves[brick]; }
+  uint64_t childrenOf(int l, uint64_t at) const {
+    return uint64_t(std::popcount(childMaskOf(dag.interior[size_t(l)][at])));
+  }
+  template <class Node, class Child>
+  void walk(int l, Node&& node, Child&& child) const {
+    const auto words = dag.interior[size_t(l)];
+    for (size_t at = 0; at < words.size();) {
+      const int children = std::popcount(childMaskOf(words[at]));
+      node(at);
+      for (int c = 0; c < children; ++c) child(uint64_t(words[at + 1 + size_t(c)]));
+      at += 1 + size_t(children);
+    }
+  }
+};
+
+// Compact levels: a position is a byte offset after the level's prefix (a
+// brick's, its index); a reference's transform bits are not the child's.
+struct CompactCountLevels {
+  const std::vector<std::span<const uint8_t>>& levels;
+  int tbits;
+  uint64_t positions(int l) const { return CompactLevelView(levels[size_t(l)]).size(); }
+  uint64_t leafMask(uint64_t brick) const { return readU64(levels.back(), 8 * brick); }
+  uint64_t childrenOf(int l, uint64_t at) const {
+    const uint32_t header = CompactLevelView(levels[size_t(l)]).header(at);
+    return uint64_t(std::popcount((header | header >> 1) & 0x5555u));
+  }
+  template <class Node, class Child>
+  void walk(int l, Node&& node, Child&& child) const {
+    const auto fault = [](uint64_t at, const char* why) {
+      throw Error(ErrorKind::Internal,
+                  "compact colour counts: node at byte " + std::to_string(at) + why);
+    };
+    walkCompactNodes(levels[size_t(l)], fault, node,
+                     [&](uint64_t, uint64_t value) { child(value >> tbits); });
+  }
+};
+
+}  // namespace
+
+CountSections encodeCountSections(const DagView& dag,
+                                  const std::function<void(int)>& doneWithLevel) {
+  return countSectionsOf(dag.depth, PlainCountLevels{dag}, doneWithLevel);
+}
+
+CountSections encodeCompactCountSections(int depth,
+                                         const std::vector<std::span<const uint8_t>>& levels,
+                                         const std::function<void(int)>& doneWithLevel) {
+  return countSectionsOf(
+      depth, CompactCountLevels{levels, transformBits(SymmetryGroup(levels[0][3]))},
+      doneWithLevel);
+}
+
 uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
                            const std::function<void(std::span<const uint8_t>)>& sink) {
   if (maxError < 0 || maxError > kMaxError)
     throw Error(ErrorKind::Usage, "colour error " + std::to_string(maxError) + " outside [0, " +
                                       std::to_string(kMaxError) + "]");
   const int step = stepOf(maxError);
+  const BlockCoder coder(step);
   std::vector<Srgb8> buffer(kChunk);
   // Pass 1: the bits of each block size, and where its groups start; the
   // least section wins (ties: the smaller block).
@@ -445,7 +585,7 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
       for (size_t i = 0, at = 0; at < n; ++i, at += size) {
         if (((seen + at) >> b) % kBlocksPerGroup == 0)
           groupStarts[size_t(b)].push_back(bits[size_t(b)]);
-        bits[size_t(b)] += blockBits(codeBlock(ranges[i], step), std::min(size, n - at));
+        bits[size_t(b)] += blockBits(coder.code(ranges[i]), std::min(size, n - at));
       }
     }
   }
@@ -484,9 +624,12 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
       if (block % kBlocksPerGroup == 0 && starts[block / kBlocksPerGroup] != bitAt)
         throw Error(ErrorKind::Internal, "colour level: the blocks changed between the passes");
       const auto cells = std::span<const Srgb8>(buffer).subspan(at, std::min(blockValues, n - at));
-      const BlockCode code = codeBlock(rangeOf(cells), step);
-      for (int c = 0; c < 3; ++c) writer.put(code.base[size_t(c)], 8);
-      for (int c = 0; c < 3; ++c) writer.put(uint64_t(code.width[size_t(c)]), 4);
+      const BlockCode code = coder.code(rangeOf(cells));
+      // The header: three 8-bit bases, then three 4-bit widths.
+      writer.put(uint64_t(code.base[0]) | uint64_t(code.base[1]) << 8 |
+                     uint64_t(code.base[2]) << 16 | uint64_t(code.width[0]) << 24 |
+                     uint64_t(code.width[1]) << 28 | uint64_t(code.width[2]) << 32,
+                 kBlockHeaderBits);
       // A value's three residuals one after the other: at most 24 bits.
       const int w0 = code.width[0], w01 = w0 + code.width[1], all = w01 + code.width[2];
       if (step == 1) {
@@ -496,9 +639,9 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
                            all);
       } else {
         for (const Srgb8& v : cells)
-          writer.putNarrow(uint64_t((v[0] - code.base[0]) / step) |
-                               uint64_t((v[1] - code.base[1]) / step) << w0 |
-                               uint64_t((v[2] - code.base[2]) / step) << w01,
+          writer.putNarrow(uint64_t(coder.quantised[uint8_t(v[0] - code.base[0])]) |
+                               uint64_t(coder.quantised[uint8_t(v[1] - code.base[1])]) << w0 |
+                               uint64_t(coder.quantised[uint8_t(v[2] - code.base[2])]) << w01,
                            all);
       }
       bitAt += blockBits(code, cells.size());

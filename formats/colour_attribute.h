@@ -73,6 +73,11 @@ struct CountSections {
 };
 CountSections encodeCountSections(const DagView& dag,
                                   const std::function<void(int)>& doneWithLevel);
+// The same over compact levels (root first, leaves last, structurally
+// valid): encodeCounts of countCompactCells, byte for byte.
+CountSections encodeCompactCountSections(int depth,
+                                         const std::vector<std::span<const uint8_t>>& levels,
+                                         const std::function<void(int)>& doneWithLevel);
 
 // The colour data section (kind 8) of one octree level: the values pulled
 // from `next` (which fills its span and returns how many it gave, 0 at the

@@ -19,6 +19,7 @@
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
+#include "tests/support/count_sections.h"
 #include "tests/support/svdag_bytes.h"
 #include "tests/support/voxel_sets.h"
 
@@ -340,6 +341,36 @@ TEST(CompactColour, EveryFlipAndEveryResealedCountBitIsRefused) {
     }
   }
   EXPECT_EQ(counts, 2);
+}
+
+}  // namespace
+}  // namespace svodag
+
+namespace svodag {
+namespace {
+
+// The writer's count sections of compact levels, made level by level in
+// their final widths, are the bytes of the counts as u64 encoded (what the
+// reader recomputes), and each level is let go once, after the level above
+// it is counted.
+TEST(CompactColour, CountSectionsMadeInTheirWidthsAreTheCountsEncoded) {
+  for (const int depth : {3, 4, 5, 6, 7}) {
+    for (const uint64_t seed : {1u, 2u, 3u}) {
+      const Coloured c = colouredOf(depth, seed);
+      for (const int group : {8, 48}) {
+        SCOPED_TRACE("depth " + std::to_string(depth) + " seed " + std::to_string(seed) +
+                     " group " + std::to_string(group));
+        const auto file = parse(write(c, group, 0), false);
+        const std::vector<std::span<const uint8_t>>& levels = file->contents.compactLevels;
+        ASSERT_EQ(levels.size(), size_t(depth - 1));
+        const CellCounts counts = countCompactCells(depth, levels);
+        std::vector<int> released;
+        const CountSections sections =
+            encodeCompactCountSections(depth, levels, [&](int l) { released.push_back(l); });
+        testing::expectTheCountsEncoded(sections, counts, released, depth);
+      }
+    }
+  }
 }
 
 }  // namespace

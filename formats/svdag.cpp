@@ -440,18 +440,13 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       else
         dag.leaves = {reinterpret_cast<const uint64_t*>(bytes.data()), bytes.size() / 8};
     }
-    // A compact level's counts are per stored node (docs/format.md, section 16).
-    if (write.symmetryGroup) {
-      const CellCounts cellCounts = countCompactCells(depth, compactLevels);
-      countSections.totals = cellCounts.totals;
-      countSections.sections.resize(size_t(depth) - 2);
-      for (int l = 1; l < depth - 2; ++l)
-        countSections.sections[size_t(l)] = encodeCounts(cellCounts, l);
-    } else {
-      // A level's pages leave the resident set once its counts are made
-      // (docs/memory.md): the levels are copied from their files below.
-      countSections = encodeCountSections(dag, [&](int l) { mapped[size_t(l)] = {}; });
-    }
+    // A compact level's counts are per stored node (docs/format.md, section
+    // 16). A level's pages leave the resident set once its counts are made
+    // (docs/memory.md): the levels are copied from their files below.
+    const auto release = [&](int l) { mapped[size_t(l)] = {}; };
+    countSections = write.symmetryGroup
+                        ? encodeCompactCountSections(depth, compactLevels, release)
+                        : encodeCountSections(dag, release);
     mapped.clear();
     for (int k = 0; k <= depth; ++k)
       if (write.colourLevels[size_t(k)].cells != countSections.totals[size_t(k)])

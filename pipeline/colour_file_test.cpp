@@ -21,6 +21,7 @@
 #include "pipeline/octree_colours.h"
 #include "pipeline/voxelize.h"
 #include "tests/support/coloured_mesh.h"
+#include "tests/support/count_sections.h"
 #include "tests/support/svdag_bytes.h"
 #include "tests/support/voxel_sets.h"
 
@@ -373,14 +374,7 @@ TEST(ColourFile, CountSectionsMadeInTheirWidthsAreTheCountsEncoded) {
       std::vector<int> released;
       const CountSections sections =
           encodeCountSections(dag.view(), [&](int l) { released.push_back(l); });
-      EXPECT_EQ(sections.totals, counts.totals);
-      ASSERT_EQ(sections.sections.size(), size_t(depth - 2));
-      EXPECT_TRUE(sections.sections[0].empty());
-      for (int l = 1; l < depth - 2; ++l)
-        EXPECT_EQ(sections.sections[size_t(l)], encodeCounts(counts, l)) << "level " << l;
-      std::vector<int> expected;
-      for (int l = depth - 2; l >= 0; --l) expected.push_back(l);
-      EXPECT_EQ(released, expected);
+      testing::expectTheCountsEncoded(sections, counts, released, depth);
     }
   }
 }
