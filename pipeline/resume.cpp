@@ -242,6 +242,26 @@ std::optional<TileRecord> TileRecord::parse(const std::vector<std::string>& e,
   return r;
 }
 
+// "colour-level LEVEL TILES-DIGEST CELLS BYTES CHECKSUM"
+std::vector<std::string> ColourLevelRecord::fields() const {
+  return {"colour-level",       std::to_string(level), hex64(tiles), std::to_string(cells),
+          std::to_string(bytes), hex64(checksum)};
+}
+
+std::optional<ColourLevelRecord> ColourLevelRecord::parse(const std::vector<std::string>& e,
+                                                          const std::string& where) {
+  if (e.size() != 6 || e[0] != "colour-level") return std::nullopt;
+  const uint64_t level = journalCount(e[1], where);
+  if (level > 64)
+    throw Error(ErrorKind::Format, where + ": colour level " + e[1] +
+                                       " out of range (remove the work directory or give --force)");
+  return ColourLevelRecord{.level = int(level),
+                           .tiles = parseHex64(e[2], where),
+                           .cells = journalCount(e[3], where),
+                           .bytes = journalCount(e[4], where),
+                           .checksum = parseHex64(e[5], where)};
+}
+
 // "done HEADER-CHECKSUM BYTES"
 std::vector<std::string> DoneRecord::fields() const {
   return {"done", hex64(headerChecksum), std::to_string(bytes)};

@@ -101,6 +101,17 @@ struct TileRecord {
                                          const std::string& where);
 };
 
+// Stage 4, colour: one merged colour level's file (pipeline/colour_merge.h),
+// made from the tiles whose tileColoursDigest is `tiles`.
+struct ColourLevelRecord {
+  int level = 0;  // global: 0 = the root .. depth = the voxels
+  uint64_t tiles = 0, cells = 0, bytes = 0, checksum = 0;  // checksum: the file's XXH3-64
+  std::vector<std::string> fields() const;
+  // Nothing when the entry is not a colour level's.
+  static std::optional<ColourLevelRecord> parse(const std::vector<std::string>& entry,
+                                                const std::string& where);
+};
+
 // Stage 5: the output, named by its header checksum and size, written
 // before it is renamed into place.
 struct DoneRecord {

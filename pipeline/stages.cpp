@@ -442,7 +442,8 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
     if (r.voxels == 0) continue;
     tileFiles.push_back({tile, c.work.tile(tile)});
     if (c.coloured && colourFiles) {
-      TileColourFile colour{.tile = tile, .path = c.work.tileColours(tile), .root = {}};
+      TileColourFile colour{
+          .tile = tile, .path = c.work.tileColours(tile), .root = {}, .checksum = r.colourChecksum};
       for (int k = 0; k < 3; ++k) colour.root.rgb[k] = r.colourRgb[k];
       colour.root.known = r.colourKnown;
       colourFiles->push_back(colour);
@@ -521,15 +522,40 @@ std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
   checkFreeSpace(c.work.root(), filesBytes(paths) + (1u << 20), "before merging the colours");
   c.interrupter.check("before merging the colours");
   c.progress.beginStage("colour", uint64_t(c.grid.depth) + 1, "levels");
-  std::vector<ColourLevelSource> levels = mergeTileColours(c.grid, colourFiles, [&](int g) {
-    if (g > 0) c.progress.advance();
+  // The levels an earlier run finished for these tiles are kept (each
+  // level's last record; its file checked against it).
+  const uint64_t tiles = tileColoursDigest(colourFiles);
+  std::map<int, ColourLevelRecord> finished;
+  for (const std::vector<std::string>& entry : c.journal.entries())
+    if (const auto r = ColourLevelRecord::parse(entry, c.work.journal())) finished[r->level] = *r;
+  ColourMergeLevels levels;
+  levels.path = [&](int g) { return c.work.colourLevel(g); };
+  levels.finished = [&](int g, uint64_t cells) {
+    const auto r = finished.find(g);
+    if (r == finished.end() || r->second.tiles != tiles || r->second.cells != cells ||
+        r->second.bytes != 3 * cells)
+      return false;
+    const std::string path = c.work.colourLevel(g);
+    std::error_code error;
+    if (fs::file_size(path, error) != r->second.bytes || error ||
+        fileChecksum(path) != r->second.checksum)
+      return false;
+    c.progress.advance();
+    return true;
+  };
+  levels.before = [&](int) {
     crashPoint("colour-level");
     c.interrupter.check("while merging the colours");
-    return c.work.colourLevel(g);
-  });
-  c.progress.advance();
+  };
+  levels.made = [&](int g, uint64_t cells, uint64_t bytes, uint64_t checksum) {
+    c.journal.append(ColourLevelRecord{
+        .level = g, .tiles = tiles, .cells = cells, .bytes = bytes, .checksum = checksum}
+                         .fields());
+    c.progress.advance();
+  };
+  std::vector<ColourLevelSource> merged = mergeTileColours(c.grid, colourFiles, levels);
   c.progress.endStage();
-  return levels;
+  return merged;
 }
 
 // Stage 4b, for compact levels: the merged levels reduced and encoded, into

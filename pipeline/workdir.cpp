@@ -146,10 +146,19 @@ void WorkDir::removeArtifacts() const {
 
 void WorkDir::clearLevels() const {
   std::error_code error;
-  fs::remove_all(levelsFolder(), error);
-  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot remove: " + error.message());
   fs::create_directories(levelsFolder(), error);
   if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot create: " + error.message());
+  std::vector<fs::path> stale;
+  for (const auto& entry : fs::directory_iterator(levelsFolder(), error)) {
+    const std::string name = entry.path().filename().string();
+    // A colour level whole under its own name: the journal says whether it is reused.
+    if (!(name.starts_with("level-") && name.ends_with(".colour"))) stale.push_back(entry.path());
+  }
+  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot list: " + error.message());
+  for (const fs::path& path : stale) {
+    fs::remove_all(path, error);
+    if (error) throw Error(ErrorKind::Io, path.string() + ": cannot remove: " + error.message());
+  }
 }
 
 std::string exactDouble(double value) {

@@ -85,7 +85,8 @@ class WorkDir : public WorkLayout {
 
   // Removes the bins, tiles and merged levels; the manifest and journal stay.
   void removeArtifacts() const;
-  // Empties levels/: merged levels and scratch files are never reused.
+  // Empties levels/ but for the colour levels: merged levels and scratch
+  // files are never reused; a colour level is when its journal record says so.
   void clearLevels() const;
 
  private:

@@ -121,6 +121,8 @@ add_test(NAME readme_commands
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/readme_commands_test.sh ${PROJECT_SOURCE_DIR})
 add_test(NAME memory_bar
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply $<TARGET_FILE:svodag-serve>)
+add_test(NAME colour_merge_resume
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_merge_resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
 add_test(NAME colour_memory_bar
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/colour_memory_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/colour/lee-perry-smith)
 add_test(NAME deploy_files
