@@ -104,12 +104,21 @@ uint32_t readU32(std::span<const uint8_t> bytes, uint64_t at) {
 
 int stepOf(int maxError) { return 2 * maxError + 1; }
 
+// std::popcount inline: without -mpopcnt (the x86-64 baseline) it is a
+// call into libgcc, a tenth of the count sections' time.
+inline int bitCount(uint64_t x) {
+  x -= x >> 1 & 0x5555555555555555ULL;
+  x = (x & 0x3333333333333333ULL) + (x >> 2 & 0x3333333333333333ULL);
+  x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fULL;
+  return int(x * 0x0101010101010101ULL >> 56);
+}
+
 // The non-empty octants (bytes) of a brick mask.
 uint64_t occupiedOctants(uint64_t mask) {
   mask |= mask >> 4;
   mask |= mask >> 2;
   mask |= mask >> 1;
-  return uint64_t(std::popcount(mask & 0x0101010101010101ULL));
+  return uint64_t(bitCount(mask & 0x0101010101010101ULL));
 }
 
 // The rank inside a brick (the instance's mask) of the cell of octant
@@ -404,12 +413,12 @@ CountSections countSectionsOf(int depth, const Dag& dag,
       if (childIsLeaf) {
         const uint64_t mask = dag.leafMask(child);
         sums[0] += occupiedOctants(mask);
-        sums[1] += uint64_t(std::popcount(mask));
+        sums[1] += uint64_t(bitCount(mask));
         return;
       }
       sums[0] += dag.childrenOf(l + 1, child);
       const uint64_t before = starts[child >> 6] & ((uint64_t{1} << (child & 63)) - 1);
-      const uint64_t node = startsBefore[child >> 6] + uint64_t(std::popcount(before));
+      const uint64_t node = startsBefore[child >> 6] + uint64_t(bitCount(before));
       for (int f = 0; f + 1 < n; ++f)
         sums[size_t(f) + 1] += readBits(childRecords, node * childRecordBits + childFieldBits[size_t(f)],
                                         childWidths[size_t(f)]);
@@ -479,7 +488,7 @@ CountSections countSectionsOf(int depth, const Dag& dag,
     starts = std::move(levelStarts);
     startsBefore.assign(starts.size() + 1, 0);
     for (size_t w = 0; w < starts.size(); ++w)
-      startsBefore[w + 1] = startsBefore[w] + uint64_t(std::popcount(starts[w]));
+      startsBefore[w + 1] = startsBefore[w] + uint64_t(bitCount(starts[w]));
     childWidths = widths;
     childFieldBits.assign(size_t(n), 0);
     for (int f = 1; f < n; ++f)
@@ -496,13 +505,13 @@ struct PlainCountLevels {
   uint64_t positions(int l) const { return dag.interior[size_t(l)].size(); }
   uint64_t leafMask(uint64_t brick) const { return dag.leaves[brick]; }
   uint64_t childrenOf(int l, uint64_t at) const {
-    return uint64_t(std::popcount(childMaskOf(dag.interior[size_t(l)][at])));
+    return uint64_t(bitCount(childMaskOf(dag.interior[size_t(l)][at])));
   }
   template <class Node, class Child>
   void walk(int l, Node&& node, Child&& child) const {
     const auto words = dag.interior[size_t(l)];
     for (size_t at = 0; at < words.size();) {
-      const int children = std::popcount(childMaskOf(words[at]));
+      const int children = bitCount(childMaskOf(words[at]));
       node(at);
       for (int c = 0; c < children; ++c) child(uint64_t(words[at + 1 + size_t(c)]));
       at += 1 + size_t(children);
@@ -519,7 +528,7 @@ struct CompactCountLevels {
   uint64_t leafMask(uint64_t brick) const { return readU64(levels.back(), 8 * brick); }
   uint64_t childrenOf(int l, uint64_t at) const {
     const uint32_t header = CompactLevelView(levels[size_t(l)]).header(at);
-    return uint64_t(std::popcount((header | header >> 1) & 0x5555u));
+    return uint64_t(bitCount((header | header >> 1) & 0x5555u));
   }
   template <class Node, class Child>
   void walk(int l, Node&& node, Child&& child) const {

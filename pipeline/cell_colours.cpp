@@ -37,6 +37,15 @@ Linear16 meanOf(const CellColourSum& cell) {
   // Most cells hold one known voxel or a few: no 64-bit division for them.
   if (cell.known == 1) {
     for (int k = 0; k < 3; ++k) out[size_t(k)] = uint16_t(cell.rgb[k]);
+  } else if (cell.known <= 8 && (cell.rgb[0] | cell.rgb[1] | cell.rgb[2]) < (1u << 19)) {
+    // An octant's (at most 8 voxels): x / d as x * ceil(2^32 / d) >> 32,
+    // exact for x < 2^20 (the error x * (ceil(2^32 / d) * d - 2^32) / 2^32
+    // stays under 1 / d).
+    static constexpr uint64_t kReciprocal[9] = {
+        0, 1ull << 32, (1ull << 32) / 2, ((1ull << 32) + 2) / 3, (1ull << 32) / 4,
+        ((1ull << 32) + 4) / 5, ((1ull << 32) + 5) / 6, ((1ull << 32) + 6) / 7, (1ull << 32) / 8};
+    const uint64_t reciprocal = kReciprocal[cell.known], half = cell.known / 2;
+    for (int k = 0; k < 3; ++k) out[size_t(k)] = uint16_t((cell.rgb[k] + half) * reciprocal >> 32);
   } else if (cell.rgb[0] <= UINT32_MAX && cell.rgb[1] <= UINT32_MAX && cell.rgb[2] <= UINT32_MAX) {
     // Sums of at most 65536 voxels of 16-bit colours fit 32 bits: the same
     // quotient, from the narrower division.
@@ -155,9 +164,9 @@ class TileCellCoder {
     if (cell.known) {
       const Linear16 mean = meanOf(cell);
       const uint8_t* srgb = linear16ToSrgb8Table();
-      codes.insert(codes.end(), {srgb[mean[0]], srgb[mean[1]], srgb[mean[2]]});
+      for (uint16_t v : mean) codes.push_back(srgb[v]);
     } else {
-      codes.insert(codes.end(), {0, 0, 0});
+      for (int k = 0; k < 3; ++k) codes.push_back(0);
       // The parent open now is the next of its level: its index is that count.
       const uint64_t parent = l == 1 ? 0 : codes_[size_t(l) - 2].size() / 3;
       unknown_[size_t(l) - 1].push_back({index, parent});

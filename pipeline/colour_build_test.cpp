@@ -19,6 +19,7 @@
 #include "core/svo.h"
 #include "formats/mesh/triangle_stream.h"
 #include "pipeline/build.h"
+#include "pipeline/cell_colours.h"
 #include "pipeline/octree_colours.h"
 #include "pipeline/texture.h"
 #include "pipeline/voxelize.h"
@@ -223,6 +224,23 @@ void expectTilingsGiveTheOctreeColours(const std::string& mesh, const std::strin
 }
 
 }  // namespace
+
+// A cell's mean is the rounded quotient of its sums, whatever path meanOf
+// takes (one voxel, an octant's few by reciprocals, 32 or 64 bits).
+TEST(ColourBuild, TheMeanOfACellIsItsRoundedQuotient) {
+  const auto expectMean = [](uint64_t sum, uint64_t known) {
+    const CellColourSum cell{.key = 0, .rgb = {sum, sum / 2, sum / 3}, .known = known};
+    const Linear16 mean = meanOf(cell);
+    for (int k = 0; k < 3; ++k)
+      ASSERT_EQ(mean[size_t(k)], uint16_t((cell.rgb[k] + known / 2) / known))
+          << cell.rgb[k] << " / " << known;
+  };
+  for (uint64_t known = 1; known <= 8; ++known)
+    for (uint64_t sum = 0; sum <= known * 65535; ++sum) expectMean(sum, known);
+  for (uint64_t known : {9u, 100u, 65536u, 70000u, 1u << 30})
+    for (uint64_t sum : {uint64_t{0}, known * 65535 / 3, known * 65535})
+      expectMean(sum, known);
+}
 
 TEST(ColourBuild, VertexColoursOfEveryTilingAreTheOctreeColours) {
   const testing::ScratchDir dir("svodag-colour-build");
