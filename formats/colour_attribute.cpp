@@ -38,7 +38,7 @@ class BitWriter {
       putNarrow(value, width);
     }
   }
-  // At most 32 bits: the coder's hot path, one call per value.
+  // At most 32 bits.
   [[gnu::always_inline]] void putNarrow(uint64_t value, int width) {
     pending_ |= (value & ((uint64_t{1} << width) - 1)) << used_;
     used_ += width;
@@ -50,6 +50,31 @@ class BitWriter {
       pending_ >>= 32;
       used_ -= 32;
     }
+  }
+  // `count` values of one width (at most 32 bits), valueOf(i) for each: the
+  // coder's hot path, with the word held in registers meanwhile.
+  template <class ValueOf>
+  [[gnu::always_inline]] void putEach(size_t count, int width, ValueOf&& valueOf) {
+    const size_t most = size_ + (count * size_t(width) + 31) / 32 * 4 + 4;
+    if (out_.size() < most) out_.resize(std::max<size_t>(2 * out_.size(), most + 4096));
+    uint8_t* to = out_.data() + size_;
+    uint64_t pending = pending_;
+    int used = used_;
+    const uint64_t mask = (uint64_t{1} << width) - 1;
+    for (size_t i = 0; i < count; ++i) {
+      pending |= (uint64_t(valueOf(i)) & mask) << used;
+      used += width;
+      if (used >= 32) {
+        const uint32_t word = uint32_t(pending);
+        std::memcpy(to, &word, 4);
+        to += 4;
+        pending >>= 32;
+        used -= 32;
+      }
+    }
+    size_ = size_t(to - out_.data());
+    pending_ = pending;
+    used_ = used;
   }
   // The bytes still in the word, the last one's unused bits zero; `out`
   // holds exactly the bytes not yet drained.
@@ -642,16 +667,18 @@ uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,
       // A value's three residuals one after the other: at most 24 bits.
       const int w0 = code.width[0], w01 = w0 + code.width[1], all = w01 + code.width[2];
       if (step == 1) {
-        for (const Srgb8& v : cells)
-          writer.putNarrow(uint64_t(v[0] - code.base[0]) | uint64_t(v[1] - code.base[1]) << w0 |
-                               uint64_t(v[2] - code.base[2]) << w01,
-                           all);
+        writer.putEach(cells.size(), all, [&](size_t i) {
+          const Srgb8& v = cells[i];
+          return uint64_t(v[0] - code.base[0]) | uint64_t(v[1] - code.base[1]) << w0 |
+                 uint64_t(v[2] - code.base[2]) << w01;
+        });
       } else {
-        for (const Srgb8& v : cells)
-          writer.putNarrow(uint64_t(coder.quantised[uint8_t(v[0] - code.base[0])]) |
-                               uint64_t(coder.quantised[uint8_t(v[1] - code.base[1])]) << w0 |
-                               uint64_t(coder.quantised[uint8_t(v[2] - code.base[2])]) << w01,
-                           all);
+        writer.putEach(cells.size(), all, [&](size_t i) {
+          const Srgb8& v = cells[i];
+          return uint64_t(coder.quantised[uint8_t(v[0] - code.base[0])]) |
+                 uint64_t(coder.quantised[uint8_t(v[1] - code.base[1])]) << w0 |
+                 uint64_t(coder.quantised[uint8_t(v[2] - code.base[2])]) << w01;
+        });
       }
       bitAt += blockBits(code, cells.size());
     }
