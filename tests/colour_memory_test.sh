@@ -19,4 +19,14 @@ kb=$(cat "$work/rss")
 [ "$kb" -le $((64 * 1024 * 11 / 10)) ] ||
   fail "the coloured depth-12 build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MiB)"
 "$svodag" verify "$work/small.svdag" >/dev/null || fail "verify of the --memory 64M file"
-echo "colour_memory_test: ok ($kb kB)"
+# The same with compact levels: the writer's counts of a compact DAG in
+# their widths, each compact level unmapped once counted (at this depth the
+# counts as u64 stayed under the bar too: 58 MiB on main at c18c2e0).
+/usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/compact.svdag" \
+  --depth 12 --threads 1 --memory 64M --encoding compact --progress none >"$work/out" 2>&1 ||
+  fail "the compact build with --memory 64M failed: $(cat "$work/out")"
+compact_kb=$(cat "$work/rss")
+[ "$compact_kb" -le $((64 * 1024 * 11 / 10)) ] ||
+  fail "the coloured compact depth-12 build with --memory 64M peaked at $compact_kb kB (bar: 1.1 x 64 MiB)"
+"$svodag" verify "$work/compact.svdag" >/dev/null || fail "verify of the compact --memory 64M file"
+echo "colour_memory_test: ok ($kb kB, compact $compact_kb kB)"
