@@ -445,8 +445,9 @@ CountSections countSectionsOf(int depth, const Dag& dag,
       const uint64_t before = starts[child >> 6] & ((uint64_t{1} << (child & 63)) - 1);
       const uint64_t node = startsBefore[child >> 6] + uint64_t(bitCount(before));
       for (int f = 0; f + 1 < n; ++f)
-        sums[size_t(f) + 1] += readBits(childRecords, node * childRecordBits + childFieldBits[size_t(f)],
-                                        childWidths[size_t(f)]);
+        sums[size_t(f) + 1] +=
+            readBits(childRecords, node * childRecordBits + childFieldBits[size_t(f)],
+                     childWidths[size_t(f)]);
     };
     // Every node's sums, to `done` in stored order.
     const auto eachNode = [&](auto&& done) {
@@ -577,8 +578,7 @@ CountSections encodeCompactCountSections(int depth,
                                          const std::vector<std::span<const uint8_t>>& levels,
                                          const std::function<void(int)>& doneWithLevel) {
   return countSectionsOf(
-      depth, CompactCountLevels{levels, transformBits(SymmetryGroup(levels[0][3]))},
-      doneWithLevel);
+      depth, CompactCountLevels{levels, transformBits(SymmetryGroup(levels[0][3]))}, doneWithLevel);
 }
 
 uint64_t encodeColourLevel(const ColourValueSource& values, int maxError,

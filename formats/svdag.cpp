@@ -444,9 +444,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     // 16). A level's pages leave the resident set once its counts are made
     // (docs/memory.md): the levels are copied from their files below.
     const auto release = [&](int l) { mapped[size_t(l)] = {}; };
-    countSections = write.symmetryGroup
-                        ? encodeCompactCountSections(depth, compactLevels, release)
-                        : encodeCountSections(dag, release);
+    countSections = write.symmetryGroup ? encodeCompactCountSections(depth, compactLevels, release)
+                                        : encodeCountSections(dag, release);
     mapped.clear();
     for (int k = 0; k <= depth; ++k)
       if (write.colourLevels[size_t(k)].cells != countSections.totals[size_t(k)])

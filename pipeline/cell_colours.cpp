@@ -41,9 +41,15 @@ Linear16 meanOf(const CellColourSum& cell) {
     // An octant's (at most 8 voxels): x / d as x * ceil(2^32 / d) >> 32,
     // exact for x < 2^20 (the error x * (ceil(2^32 / d) * d - 2^32) / 2^32
     // stays under 1 / d).
-    static constexpr uint64_t kReciprocal[9] = {
-        0, 1ull << 32, (1ull << 32) / 2, ((1ull << 32) + 2) / 3, (1ull << 32) / 4,
-        ((1ull << 32) + 4) / 5, ((1ull << 32) + 5) / 6, ((1ull << 32) + 6) / 7, (1ull << 32) / 8};
+    static constexpr uint64_t kReciprocal[9] = {0,
+                                                1ull << 32,
+                                                (1ull << 32) / 2,
+                                                ((1ull << 32) + 2) / 3,
+                                                (1ull << 32) / 4,
+                                                ((1ull << 32) + 4) / 5,
+                                                ((1ull << 32) + 5) / 6,
+                                                ((1ull << 32) + 6) / 7,
+                                                (1ull << 32) / 8};
     const uint64_t reciprocal = kReciprocal[cell.known], half = cell.known / 2;
     for (int k = 0; k < 3; ++k) out[size_t(k)] = uint16_t((cell.rgb[k] + half) * reciprocal >> 32);
   } else if (cell.rgb[0] <= UINT32_MAX && cell.rgb[1] <= UINT32_MAX && cell.rgb[2] <= UINT32_MAX) {
@@ -93,15 +99,15 @@ namespace {
 class TileCellCoder {
  public:
   explicit TileCellCoder(int tileDepth)
-      : depth_(tileDepth), codes_(size_t(tileDepth)), open_(size_t(tileDepth)),
+      : depth_(tileDepth),
+        codes_(size_t(tileDepth)),
+        open_(size_t(tileDepth)),
         unknown_(size_t(tileDepth)) {}
 
   // Level tileDepth: the voxels' codes, written in place by the walk.
   std::vector<uint8_t>& voxelCodes() { return codes_.back(); }
   // The voxel `index` has no colour: it takes its octant's, the one being summed.
-  void unknownVoxel(uint64_t index) {
-    unknown_.back().push_back({index, octants()});
-  }
+  void unknownVoxel(uint64_t index) { unknown_.back().push_back({index, octants()}); }
   // Opens the octant of key `octant` (inside the tile): the cells above it
   // that the walk leaves are finished first.
   void openOctant(uint64_t octant) {

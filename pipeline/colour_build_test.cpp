@@ -238,8 +238,7 @@ TEST(ColourBuild, TheMeanOfACellIsItsRoundedQuotient) {
   for (uint64_t known = 1; known <= 8; ++known)
     for (uint64_t sum = 0; sum <= known * 65535; ++sum) expectMean(sum, known);
   for (uint64_t known : {9u, 100u, 65536u, 70000u, 1u << 30})
-    for (uint64_t sum : {uint64_t{0}, known * 65535 / 3, known * 65535})
-      expectMean(sum, known);
+    for (uint64_t sum : {uint64_t{0}, known * 65535 / 3, known * 65535}) expectMean(sum, known);
 }
 
 TEST(ColourBuild, VertexColoursOfEveryTilingAreTheOctreeColours) {

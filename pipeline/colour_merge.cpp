@@ -44,8 +44,8 @@ class LevelWriter {
 uint64_t tileColoursDigest(const std::vector<TileColourFile>& tiles) {
   std::vector<uint64_t> words;
   for (const TileColourFile& t : tiles)
-    words.insert(words.end(), {t.tile, t.checksum, t.root.rgb[0], t.root.rgb[1], t.root.rgb[2],
-                               t.root.known});
+    words.insert(words.end(),
+                 {t.tile, t.checksum, t.root.rgb[0], t.root.rgb[1], t.root.rgb[2], t.root.known});
   return XXH3_64bits(words.data(), 8 * words.size());
 }
 

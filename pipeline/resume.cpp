@@ -244,8 +244,8 @@ std::optional<TileRecord> TileRecord::parse(const std::vector<std::string>& e,
 
 // "colour-level LEVEL TILES-DIGEST CELLS BYTES CHECKSUM"
 std::vector<std::string> ColourLevelRecord::fields() const {
-  return {"colour-level",       std::to_string(level), hex64(tiles), std::to_string(cells),
-          std::to_string(bytes), hex64(checksum)};
+  return {"colour-level",        std::to_string(level), hex64(tiles),
+          std::to_string(cells), std::to_string(bytes), hex64(checksum)};
 }
 
 std::optional<ColourLevelRecord> ColourLevelRecord::parse(const std::vector<std::string>& e,
