@@ -36,142 +36,119 @@ TriangleColour::TriangleColour(const Vec3 v[3], const Vec3& n, int c, const Surf
   level_ = span > 1 && std::isfinite(span) ? std::log2(span) : 0.0;
 }
 
-ColourSums::ColourSums(int depth) : depth_(depth) {
-  const int keyBits = 3 * std::clamp(depth - 2, 0, kMaxDepth - 2);  // of a brick key
-  const int bucketBits = std::min(kMaxBucketBits, keyBits);
-  bucketShift_ = keyBits - bucketBits;
-  bucketCount_ = size_t{1} << bucketBits;
+void ColourSums::index(const std::vector<Brick>& bricks, uint64_t heldBytes) {
+  addPending();
+  bricks_.clear();
+  bricks_.reserve(bricks.size());
+  size_t voxels = 0;
+  for (const Brick& b : bricks) {
+    bricks_.push_back({b.key, b.mask, voxels});
+    voxels += countOnes(b.mask);
+  }
+  recent_.fill({});
+  checkLimit(voxels * sizeof(Slot) + heldBytes);
+  dense_.assign(voxels, Slot{});
 }
 
-void ColourSums::setLimit(uint64_t bytes) {
-  // The buckets grow to twice what a compaction leaves before the next one.
-  slotLimit_ = std::max<size_t>(1, size_t(bytes / (2 * sizeof(Slot))));
-  nextCompaction_ = std::min(nextCompaction_, slotLimit_);
+void ColourSums::addPending() {
+  for (Pending& pending : pending_)
+    if (pending.sum) addTo(*pending.sum, pending.piece), pending.sum = nullptr;
 }
 
-void ColourSums::allocate() {
-  cache_.resize(kCacheLines);
-  buckets_.resize(bucketCount_);
+const ColourSums::IndexedBrick* ColourSums::search(uint64_t brick) const {
+  const auto at =
+      std::lower_bound(bricks_.begin(), bricks_.end(), brick,
+                       [](const IndexedBrick& b, uint64_t key) { return b.brick < key; });
+  return at != bricks_.end() && at->brick == brick ? &*at : nullptr;
+}
+
+void ColourSums::addStray(uint64_t voxelKey, uint64_t weight,
+                          const std::array<uint64_t, 3>& rgbOfPiece) {
+  strays_.push_back(
+      {voxelKey, weight, {weight * rgbOfPiece[0], weight * rgbOfPiece[1], weight * rgbOfPiece[2]}});
+  if (strays_.size() < nextReduction_) return;
+  // The same cells met many times (a fine mesh before `index`): keep about twice the cells.
+  reduceStrays();
+  nextReduction_ = std::max(nextReduction_, 2 * strays_.size());
+  checkLimit(0);
+}
+
+void ColourSums::reduceStrays() {
+  std::sort(strays_.begin(), strays_.end(),
+            [](const ColourSum& a, const ColourSum& b) { return a.key < b.key; });
+  size_t out = 0;
+  for (size_t i = 0; i < strays_.size(); ++out) {
+    ColourSum sum = strays_[i];
+    for (++i; i < strays_.size() && strays_[i].key == sum.key; ++i) {
+      sum.weight += strays_[i].weight;
+      for (int k = 0; k < 3; ++k) sum.rgb[k] += strays_[i].rgb[k];
+    }
+    strays_[out] = sum;
+  }
+  strays_.resize(out);
+}
+
+void ColourSums::checkLimit(uint64_t extra) const {
+  const uint64_t total = bytes() + extra;
+  if (total > limit_)
+    throw MemoryShareExceeded("more than " + std::to_string(limit_ >> 20) +
+                              " MiB of colour sums (" + std::to_string(total >> 20) + " MiB)");
 }
 
 uint64_t ColourSums::bytes() const {
-  uint64_t total = cache_.capacity() * sizeof(Line);
-  for (const Bucket& bucket : buckets_)
-    total +=
-        bucket.bricks.capacity() * sizeof(EvictedBrick) + bucket.slots.capacity() * sizeof(Slot);
-  return total;
+  return bricks_.capacity() * sizeof(IndexedBrick) + dense_.capacity() * sizeof(Slot) +
+         strays_.capacity() * sizeof(ColourSum);
 }
 
-void ColourSums::evict(const Line& line) {
-  Bucket& bucket = buckets_[line.brick >> bucketShift_];
-  const size_t before = bucket.slots.size();
-  bucket.bricks.push_back({line.brick, line.mask, before});
-  for (uint64_t mask = line.mask; mask != 0; mask &= mask - 1)
-    bucket.slots.push_back(line.slots[std::countr_zero(mask)]);
-  logged_ += bucket.slots.size() - before;
-  // The same voxels evicted many times (a fine mesh): keep about twice the voxels.
-  if (logged_ >= nextCompaction_) {
-    compact();
-    if (logged_ > slotLimit_)
-      throw MemoryShareExceeded("more than " + std::to_string(2 * slotLimit_ * sizeof(Slot) >> 20) +
-                                " MiB of colour sums");
-    nextCompaction_ = std::max(nextCompaction_, 2 * logged_);
-  }
-}
-
-void ColourSums::flushCache() {
-  for (Line& line : cache_)
-    if (line.mask != 0) {
-      evict(line);
-      line.mask = 0;
-    }
-}
-
-template <typename Emit>
-void ColourSums::reduce(Bucket& bucket, Emit&& emit) {
-  std::sort(bucket.bricks.begin(), bucket.bricks.end(),
-            [](const EvictedBrick& a, const EvictedBrick& b) { return a.brick < b.brick; });
-  const std::vector<EvictedBrick>& bricks = bucket.bricks;
-  for (size_t first = 0, last; first < bricks.size(); first = last) {
-    uint64_t mask = 0;
-    for (last = first; last < bricks.size() && bricks[last].brick == bricks[first].brick; ++last)
-      mask |= bricks[last].mask;
-    if (last == first + 1) {  // evicted once (most bricks): its slots are the sums, in order
-      const Slot* slot = &bucket.slots[bricks[first].firstSlot];
-      for (uint64_t left = mask; left != 0; left &= left - 1)
-        emit(bricks[first].brick, mask, std::countr_zero(left), *slot++);
-      continue;
-    }
-    // The voxels in key order, each summed over the evictions that hold it.
-    for (uint64_t left = mask; left != 0; left &= left - 1) {
-      const int bit = std::countr_zero(left);
-      const uint64_t below = (uint64_t{1} << bit) - 1;
-      Slot sum{0, {0, 0, 0}};
-      for (size_t e = first; e < last; ++e) {
-        if (!(bricks[e].mask >> bit & 1)) continue;
-        const Slot& slot =
-            bucket.slots[bricks[e].firstSlot + size_t(std::popcount(bricks[e].mask & below))];
-        sum.weight += slot.weight;
-        for (int k = 0; k < 3; ++k) sum.rgb[k] += slot.rgb[k];
+std::vector<ColourSum> ColourSums::takeSorted() {
+  addPending();
+  reduceStrays();
+  // The dense sums that a piece reached (a voxel without one has none), merged with the strays.
+  size_t reached = 0;
+  for (const Slot& slot : dense_) reached += slot.weight != 0;
+  std::vector<ColourSum> out;
+  out.reserve(reached + strays_.size());
+  auto stray = strays_.begin();
+  const Slot* slot = dense_.data();
+  for (const IndexedBrick& b : bricks_)
+    for (uint64_t left = b.mask; left != 0; left &= left - 1, ++slot) {
+      if (slot->weight == 0) continue;
+      const uint64_t key = b.brick << 6 | uint64_t(std::countr_zero(left));
+      for (; stray != strays_.end() && stray->key < key; ++stray) out.push_back(*stray);
+      out.push_back({key, slot->weight, {slot->rgb[0], slot->rgb[1], slot->rgb[2]}});
+      if (stray != strays_.end() && stray->key == key) {  // added before `index`
+        out.back().weight += stray->weight;
+        for (int k = 0; k < 3; ++k) out.back().rgb[k] += stray->rgb[k];
+        ++stray;
       }
-      emit(bricks[first].brick, mask, bit, sum);
     }
-  }
+  out.insert(out.end(), stray, strays_.end());
+  const uint64_t limit = limit_;
+  *this = ColourSums(depth_);
+  limit_ = limit;
+  return out;
 }
-
-void ColourSums::compact() {
-  logged_ = 0;
-  Bucket reduced;  // its vectors go round the buckets: no allocation once they have grown
-  for (Bucket& bucket : buckets_) {
-    if (bucket.bricks.size() < 2) {
-      logged_ += bucket.slots.size();
-      continue;
-    }
-    reduced.bricks.clear();
-    reduced.slots.clear();
-    reduce(bucket, [&](uint64_t brick, uint64_t mask, int, const Slot& sum) {
-      if (reduced.bricks.empty() || reduced.bricks.back().brick != brick)
-        reduced.bricks.push_back({brick, mask, reduced.slots.size()});
-      reduced.slots.push_back(sum);
-    });
-    logged_ += reduced.slots.size();
-    std::swap(bucket, reduced);
-  }
-}
-
-std::vector<ColourSum> ColourSums::takeSorted() { return takeSortedUnion({this}); }
 
 std::vector<ColourSum> ColourSums::takeSortedUnion(std::vector<ColourSums*> parts) {
-  if (parts.empty()) return {};
-  size_t total = 0;
+  std::vector<ColourSum> all;
+  size_t nonEmpty = 0;
   for (ColourSums* part : parts) {
     if (part->depth_ != parts.front()->depth_)
       throw Error(ErrorKind::Internal, "colour sums of different depths");
-    part->flushCache();
-    total += part->logged_;
+    std::vector<ColourSum> sums = part->takeSorted();
+    if (sums.empty()) continue;
+    ++nonEmpty;
+    if (all.empty())
+      all = std::move(sums);
+    else
+      all.insert(all.end(), sums.begin(), sums.end());
   }
-  std::vector<ColourSum> all;
-  all.reserve(total);
-  Bucket gathered;
-  for (size_t b = 0; b < parts.front()->bucketCount_; ++b) {
-    gathered.bricks.clear();
-    gathered.slots.clear();
-    for (ColourSums* part : parts) {
-      if (part->buckets_.empty()) continue;  // never added to
-      Bucket& from = part->buckets_[b];
-      for (EvictedBrick brick : from.bricks) {
-        brick.firstSlot += gathered.slots.size();
-        gathered.bricks.push_back(brick);
-      }
-      gathered.slots.insert(gathered.slots.end(), from.slots.begin(), from.slots.end());
-      from = {};
-    }
-    reduce(gathered, [&](uint64_t brick, uint64_t, int bit, const Slot& sum) {
-      all.push_back({brick << 6 | uint64_t(bit), sum.weight, {sum.rgb[0], sum.rgb[1], sum.rgb[2]}});
-    });
-  }
-  for (ColourSums* part : parts) *part = ColourSums(part->depth_);
-  return all;
+  if (nonEmpty < 2) return all;
+  // Parts that each hold some voxels' pieces: one sum per voxel.
+  ColourSums together(parts.front()->depth_);
+  together.strays_ = std::move(all);
+  together.reduceStrays();
+  return std::move(together.strays_);
 }
 
 std::array<uint16_t, 3> meanColour(const ColourSum& sum) {

@@ -73,51 +73,50 @@ inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
     for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
   }
   std::array<uint64_t, 3> out;
-  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its call.
+  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its
+  // call; through int64_t (x86-64's conversion to uint64_t branches).
   for (int k = 0; k < 3; ++k)
-    out[size_t(k)] = uint64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5);
+    out[size_t(k)] = uint64_t(int64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5));
   return out;
 }
 
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
-// and reduced (one per voxel). As in BrickMap, sums go to a small
-// direct-mapped cache of whole bricks (4^3 voxels' sums); a brick leaves it,
-// when another needs its line, appended (its key, mask and used slots) to a
-// bucket chosen by the key's top bits, and each bucket's bricks are sorted
-// and merged on their own (in cache) when the buckets have doubled and at
-// the end: a sort of bricks, not of voxels. Integer sums:
-// the result does not depend on the order of the adds or the evictions.
+// and reduced (one per voxel). Once the voxels are known (`index`, with the
+// tile's sorted bricks), each voxel's sum has its place in one dense array in
+// key order: an add finds it through its brick (a small cache of recent
+// bricks before a binary search) and the popcount below its bit; no sort.
+// A piece in a cell that is not a voxel (the walk's margin, a rounding where
+// the exact test says no; every piece before `index`) goes to a list of
+// strays, sorted and reduced when it has doubled and at the end. Integer
+// sums: the result does not depend on the order of the adds.
 class ColourSums {
  public:
-  // Keys of a grid of 2^depth voxels per axis (they choose the buckets).
-  explicit ColourSums(int depth = kMaxDepth);
+  // Keys of a grid of 2^depth voxels per axis.
+  explicit ColourSums(int depth = kMaxDepth) : depth_(depth) {}
+
+  // The voxels whose sums are kept in place from now on: `bricks` sorted by
+  // key (VoxelSet::bricks). Throws MemoryShareExceeded beyond the limit,
+  // counting `heldBytes` the caller holds for the sums (its queued triangles).
+  void index(const std::vector<Brick>& bricks, uint64_t heldBytes = 0);
 
   // Adds a piece of `weight` (ColourSum's units) and colour `rgb` (1/65535) to a voxel.
+  // The dense sum is fetched ahead: a piece is added kPending pieces later,
+  // when its cache line has come (the walk meets the sums out of their order).
   void add(uint64_t voxelKey, uint64_t weight, const std::array<uint64_t, 3>& rgbOfPiece) {
-    const uint64_t rgb[3] = {weight * rgbOfPiece[0], weight * rgbOfPiece[1],
-                             weight * rgbOfPiece[2]};
-    if (cache_.empty()) allocate();  // only a colour pass pays for the cache and buckets
-    const uint64_t brick = brickKeyOfVoxel(voxelKey);
-    Line& line = cache_[brick & (kCacheLines - 1)];
-    if (line.brick != brick) {
-      if (line.mask != 0) evict(line);
-      line.brick = brick;
-      line.mask = 0;
-    }
-    const int bit = brickBitOfVoxel(voxelKey);
-    Slot& slot = line.slots[bit];
-    if (!(line.mask >> bit & 1)) {
-      line.mask |= uint64_t{1} << bit;
-      slot = {weight, {rgb[0], rgb[1], rgb[2]}};
-      return;
-    }
-    slot.weight += weight;
-    for (int k = 0; k < 3; ++k) slot.rgb[k] += rgb[k];
+    Slot* sum = find(voxelKey);
+    if (!sum) return addStray(voxelKey, weight, rgbOfPiece);
+    __builtin_prefetch(sum, 1);
+    Pending& pending = pending_[pendingNext_++ & (kPending - 1)];
+    if (pending.sum) addTo(*pending.sum, pending.piece);
+    pending = {sum,
+               {weight, {weight * rgbOfPiece[0], weight * rgbOfPiece[1], weight * rgbOfPiece[2]}}};
   }
 
-  // At most about this many bytes in the buckets: beyond, the next compaction
-  // throws MemoryShareExceeded (brought forward by the limit, as BrickMap's).
-  void setLimit(uint64_t bytes);
+  // At most about this many bytes in the dense sums, their index and the
+  // strays (with `extra` bytes more): beyond, index, an add or checkLimit
+  // throws MemoryShareExceeded.
+  void setLimit(uint64_t bytes) { limit_ = bytes; }
+  void checkLimit(uint64_t extra) const;
 
   std::vector<ColourSum> takeSorted();
   // Several sums' union (the voxelizers of one job's threads; one depth).
@@ -125,44 +124,66 @@ class ColourSums {
   uint64_t bytes() const;
 
  private:
-  struct Slot {
-    uint64_t weight, rgb[3];
+  // A voxel's sums without its key (the brick's): half a cache line.
+  struct alignas(32) Slot {
+    uint64_t weight = 0, rgb[3] = {0, 0, 0};
   };
-  struct Line {
-    uint64_t brick = 0;
-    uint64_t mask = 0;  // the voxels of `slots` in use; 0: the line is free
-    Slot slots[64];
-  };
-  static constexpr size_t kCacheLines = 256;  // 516 KiB
-  static constexpr int kMaxBucketBits = 12;
-
-  // A brick as it left the cache: its voxels' slots in bit order from firstSlot.
-  struct EvictedBrick {
+  struct IndexedBrick {
     uint64_t brick, mask;
-    size_t firstSlot;
+    size_t first;  // the dense sum of its lowest voxel
   };
-  struct Bucket {
-    std::vector<EvictedBrick> bricks;
-    std::vector<Slot> slots;
+  struct RecentBrick {
+    uint64_t brick = ~uint64_t{0};     // not a brick key
+    const IndexedBrick* at = nullptr;  // null: not a voxel brick
   };
+  static constexpr size_t kRecentBricks = 256;
+  struct Pending {
+    Slot* sum = nullptr;
+    Slot piece;
+  };
+  static constexpr size_t kPending = 64;
 
-  [[gnu::noinline, gnu::cold]] void allocate();
-  [[gnu::noinline, gnu::cold]] void evict(const Line& line);
-  void flushCache();
-  void compact();
-  // Sorts the bucket's bricks and calls emit(brick, mask, bit, sum) for each
-  // voxel in key order with its sums over every eviction (mask: the brick's).
-  template <typename Emit>
-  static void reduce(Bucket& bucket, Emit&& emit);
+  static void addTo(Slot& sum, const Slot& piece) {
+    sum.weight += piece.weight;
+    for (int k = 0; k < 3; ++k) sum.rgb[k] += piece.rgb[k];
+  }
+  // Adds the pieces still pending.
+  void addPending();
 
-  std::vector<Line> cache_;
+  // The voxel's dense sum, or null where it is not a voxel of the index.
+  Slot* find(uint64_t voxelKey) {
+    const uint64_t brick = brickKeyOfVoxel(voxelKey);
+    RecentBrick& recent = recent_[brick & (kRecentBricks - 1)];
+    if (recent.brick != brick) recent = {brick, search(brick)};
+    if (!recent.at) return nullptr;
+    const int bit = brickBitOfVoxel(voxelKey);
+    const uint64_t mask = recent.at->mask;
+    if (!(mask >> bit & 1)) return nullptr;
+    return &dense_[recent.at->first + countOnes(mask & ((uint64_t{1} << bit) - 1))];
+  }
+  // Bits set (SWAR: the build targets x86-64 without popcnt, where
+  // std::popcount is a library call).
+  static size_t countOnes(uint64_t x) {
+    x -= (x >> 1) & 0x5555555555555555ULL;
+    x = (x & 0x3333333333333333ULL) + ((x >> 2) & 0x3333333333333333ULL);
+    x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fULL;
+    return size_t((x * 0x0101010101010101ULL) >> 56);
+  }
+  [[gnu::noinline]] const IndexedBrick* search(uint64_t brick) const;
+  [[gnu::noinline]] void addStray(uint64_t voxelKey, uint64_t weight,
+                                  const std::array<uint64_t, 3>& rgbOfPiece);
+  // Sorts the strays by key and sums those of one voxel.
+  void reduceStrays();
+
   int depth_;
-  int bucketShift_;  // a brick's bucket is its key >> bucketShift_
-  size_t bucketCount_;
-  std::vector<Bucket> buckets_;              // empty, or bucketCount_ of them
-  size_t logged_ = 0;                        // slots in all buckets
-  size_t nextCompaction_ = size_t{1} << 20;  // 32 MiB of slots
-  size_t slotLimit_ = SIZE_MAX;              // after a compaction; twice that before the next
+  uint64_t limit_ = UINT64_MAX;
+  std::vector<IndexedBrick> bricks_;  // sorted by key
+  std::vector<Slot> dense_;           // one per voxel of bricks_, in key order
+  std::array<RecentBrick, kRecentBricks> recent_{};
+  std::array<Pending, kPending> pending_{};
+  size_t pendingNext_ = 0;
+  std::vector<ColourSum> strays_;
+  size_t nextReduction_ = 4096;  // strays
 };
 
 // The mean linear colour of summed pieces, in units of 1/65535.

@@ -194,6 +194,7 @@ std::vector<ColourSum> voxelizerSums(const ColouredMesh& mesh, int depth,
           shares[i % size_t(threads)].add(std::span(&mesh.triangles[t], 1),
                                           std::span(&mesh.colours[t], 1));
         }
+        Voxelizer::finishTogether(shares, nullptr);
         const std::vector<ColourSum> part = Voxelizer::takeColourSumsTogether(shares);
         all.insert(all.end(), part.begin(), part.end());
       }
@@ -308,6 +309,7 @@ TEST(VoxelColour, TheSampleScansKeepTheirSums) {
     Voxelizer whole(grid, c.depth, VoxelMode::Conservative);
     whole.enableColour(textures);
     whole.add(triangles, colours);
+    whole.finish();
     const std::vector<ColourSum> sums = whole.takeColourSums();
     EXPECT_EQ(sums.size(), c.voxels) << c.mesh;
     EXPECT_EQ(colourSumsDigest(sums), c.digest) << c.mesh;
@@ -324,6 +326,7 @@ TEST(VoxelColour, TheSampleScansKeepTheirSums) {
           }
           for (size_t i = 0; i < triangles.size(); ++i)
             shares[i % 2].add(std::span(&triangles[i], 1), std::span(&colours[i], 1));
+          Voxelizer::finishTogether(shares, nullptr);
           const std::vector<ColourSum> tile = Voxelizer::takeColourSumsTogether(shares);
           tiled.insert(tiled.end(), tile.begin(), tile.end());
         }
@@ -339,8 +342,8 @@ TEST(VoxelColour, EveryVoxelOfTheShapeHasAColour) {
   const std::vector<Texture> none;
   v.enableColour(none);
   v.add(mesh.triangles, mesh.colours);
-  const std::vector<ColourSum> sums = v.takeColourSums();
   const std::vector<uint64_t> keys = voxelKeys(v.finish());
+  const std::vector<ColourSum> sums = v.takeColourSums();
   std::vector<uint64_t> coloured;
   for (const ColourSum& s : sums) coloured.push_back(s.key);
   // The sums may reach a few more cells (a piece found by rounding where the exact test says no).
@@ -372,9 +375,47 @@ TEST(VoxelColour, ColourSumsBeyondTheMemoryShareThrow) {
   EXPECT_THROW(
       {
         coloured.add(mesh.triangles, mesh.colours);
+        coloured.finish();
         coloured.takeColourSums();
       },
       MemoryShareExceeded);
+}
+
+TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
+  // Two bricks of voxels; pieces in random order to voxels, to a cell of
+  // neither brick and to a cell of a brick outside its mask (strays), some
+  // before the index: the same sums as summed by key, in key order.
+  const std::vector<Brick> bricks = {{5, 0x8000000000000f01ULL}, {9, ~uint64_t{0}}};
+  std::vector<uint64_t> keys;
+  for (const Brick& b : bricks)
+    for (int bit = 0; bit < 64; ++bit)
+      if (b.mask >> bit & 1) keys.push_back(b.key << 6 | uint64_t(bit));
+  const size_t voxels = keys.size();
+  keys.push_back(7 << 6 | 3);  // no brick
+  keys.push_back(5 << 6 | 2);  // outside brick 5's mask
+  std::mt19937 random(3);
+  std::map<uint64_t, ColourSum> expected;
+  ColourSums sums(8);
+  auto addPiece = [&](uint64_t key) {
+    const uint64_t weight = random() % 1000 + 1;
+    const std::array<uint64_t, 3> rgb = {random() % 65536, random() % 65536, random() % 65536};
+    sums.add(key, weight, rgb);
+    ColourSum& e = expected[key];
+    e.key = key;
+    e.weight += weight;
+    for (int k = 0; k < 3; ++k) e.rgb[k] += weight * rgb[size_t(k)];
+  };
+  addPiece(keys[0]);
+  addPiece(keys.back());
+  sums.index(bricks);
+  // The dense sums: 32 bytes a voxel, 24 a brick (no cache, buckets or
+  // sort), and the two pieces of before as strays.
+  EXPECT_EQ(sums.bytes(), 32 * voxels + 24 * bricks.size() + 2 * sizeof(ColourSum));
+  for (int i = 0; i < 5000; ++i) addPiece(keys[random() % keys.size()]);
+  std::vector<ColourSum> want;
+  for (const auto& [key, sum] : expected) want.push_back(sum);
+  EXPECT_EQ(sums.takeSorted(), want);
+  EXPECT_TRUE(sums.takeSorted().empty());
 }
 
 TEST(VoxelColour, SolidFillRefusesColour) {

@@ -524,8 +524,11 @@ void Voxelizer::add(std::span<const Triangle> triangles, std::span<const Surface
       for (int a = 0; a < 3; ++a)
         v[k][a] = (triangles[i].v[k][a] - transform_.origin[a]) / transform_.voxelSize;
     addInVoxelUnits(v);
-    if (textures_ && colours[i].coloured && !outsideGrid(v, gridSize_))
-      colourTriangle(v, colours[i]);
+    if (textures_ && colours[i].coloured && !outsideGrid(v, gridSize_)) {
+      if (colourQueue_.size() == colourQueue_.capacity())  // the queue counts in the share
+        colourSums_.checkLimit(2 * colourQueue_.capacity() * sizeof(QueuedColour));
+      colourQueue_.push_back({{v[0], v[1], v[2]}, colours[i]});
+    }
   }
 }
 
@@ -598,7 +601,8 @@ double squareBelow(double x, double p, double q) {
 }
 
 // A piece's weight (ColourSum's units) from its area in voxel^2.
-uint64_t colourWeight(double area) { return uint64_t(area / kColourAreaUnit + 0.5) + 1; }
+// Through int64_t: x86-64's conversion to uint64_t branches; an area in a cell is below 2^43.
+uint64_t colourWeight(double area) { return uint64_t(int64_t(area / kColourAreaUnit + 0.5)) + 1; }
 
 }  // namespace
 
@@ -673,11 +677,13 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
         const bool oneColour = cellFirst == cellLast || !(hHi > hLo);
         std::array<uint64_t, 3> rgb = surface.at(xa, xb);
         uint64_t keyC = spreadBits3(uint64_t(first)) << c;
+        // The fraction below the cell's floor: the one below the last cell's top.
+        double below = squareBelow(double(first) - hLo, slopeHi, slopeLo);
         for (int64_t pc = first; pc <= last; ++pc, keyC = ((keyC | ~maskC) + 1) & maskC) {
+          const double belowTop = squareBelow(double(pc + 1) - hLo, slopeHi, slopeLo);
           // A plane without slope counts fully in each cell it lies in.
-          const double share = !(hHi > hLo) ? 1.0
-                                            : squareBelow(double(pc + 1) - hLo, slopeHi, slopeLo) -
-                                                  squareBelow(double(pc) - hLo, slopeHi, slopeLo);
+          const double share = !(hHi > hLo) ? 1.0 : belowTop - below;
+          below = belowTop;
           if (!oneColour) {
             const double middle = 0.5 * (std::max(hLo, double(pc)) + std::min(hHi, double(pc + 1)));
             const double t = (middle - h) / slope2;
@@ -715,9 +721,44 @@ void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
   }
 }
 
+void Voxelizer::colourQueued(const std::vector<Brick>& bricks,
+                             const std::vector<Voxelizer*>& from) {
+  uint64_t held = 0;
+  for (const Voxelizer* share : from) held += share->colourQueue_.capacity() * sizeof(QueuedColour);
+  if (held == 0) return;
+  colourSums_.index(bricks, held);
+  // In the Morton order of their centres (any order gives the same integer
+  // sums): the walk then meets the dense sums about in their order, in cache.
+  std::vector<std::pair<uint64_t, const QueuedColour*>> order;
+  for (const Voxelizer* share : from)
+    for (const QueuedColour& t : share->colourQueue_) {
+      uint32_t cell[3];
+      for (int a = 0; a < 3; ++a) {
+        const double centre = (t.v[0][a] + t.v[1][a] + t.v[2][a]) / 3;
+        cell[a] = centre > 0 ? uint32_t(std::min(centre, double(gridSize_ - 1))) : 0;
+      }
+      order.push_back({mortonEncode({cell[0], cell[1], cell[2]}), &t});
+    }
+  std::sort(order.begin(), order.end(),
+            [](const auto& x, const auto& y) { return x.first < y.first; });
+  for (const auto& [key, t] : order) colourTriangle(t->v, t->colour);
+  for (Voxelizer* share : from) share->colourQueue_ = {};
+}
+
+std::vector<ColourSum> Voxelizer::takeColourSums() {
+  // Not finished: no voxels to keep the sums beside, every piece a stray.
+  for (const QueuedColour& t : colourQueue_) colourTriangle(t.v, t.colour);
+  colourQueue_ = {};
+  return colourSums_.takeSorted();
+}
+
 std::vector<ColourSum> Voxelizer::takeColourSumsTogether(std::vector<Voxelizer>& shares) {
   std::vector<ColourSums*> parts;
-  for (Voxelizer& share : shares) parts.push_back(&share.colourSums_);
+  for (Voxelizer& share : shares) {
+    for (const QueuedColour& t : share.colourQueue_) share.colourTriangle(t.v, t.colour);
+    share.colourQueue_ = {};
+    parts.push_back(&share.colourSums_);
+  }
   return ColourSums::takeSortedUnion(parts);
 }
 
@@ -1219,8 +1260,9 @@ void Voxelizer::setMemoryLimit(uint64_t bytes) {
   // in build.cpp); a crossing 16, twice while its vector grows.
   bricks_.setLimit(size_t(bytes / 64));
   crossingLimit_ = size_t(bytes / 32);
-  // The colour sums (32 bytes a voxel in the buckets) get the same share: the
-  // tile estimate gives colour 16 times the shape's bytes a voxel (budget.cpp).
+  // The colour sums (40 bytes a voxel, beside the bricks) and the queued
+  // triangles get the same share: the tile estimate gives colour 16 times the
+  // shape's bytes a voxel (budget.cpp).
   colourSums_.setLimit(bytes);
 }
 
@@ -1237,6 +1279,7 @@ VoxelSet Voxelizer::finish() {
   VoxelSet set;
   set.depth = depth_;
   set.bricks = bricks_.takeSorted();
+  colourQueued(set.bricks, {this});
   return set;
 }
 
@@ -1260,6 +1303,9 @@ VoxelSet Voxelizer::finishTogether(std::vector<Voxelizer>& shares, VoxelizeStats
     for (Voxelizer& share : shares) maps.push_back(&share.bricks_);
     set.depth = first.depth_;
     set.bricks = BrickMap::takeSortedUnion(maps, int(shares.size()));
+    std::vector<Voxelizer*> all;
+    for (Voxelizer& share : shares) all.push_back(&share);
+    first.colourQueued(set.bricks, all);
   }
   if (total) {
     *total = {};

@@ -85,9 +85,11 @@ class Voxelizer {
   void enableColour(const std::vector<Texture>& textures);
   // `colours` parallel to `triangles` (TriangleStream::colours()).
   void add(std::span<const Triangle> triangles, std::span<const SurfaceColour> colours);
-  // The colour sums of the voxels set so far, one per voxel, by key; a voxel
-  // that no coloured triangle reaches has none. Taken out once.
-  std::vector<ColourSum> takeColourSums() { return colourSums_.takeSorted(); }
+  // The colour sums of the cells the coloured triangles reach, one per cell,
+  // by key; a voxel that no coloured triangle reaches has none. Taken out
+  // once, after finish (or finishTogether): the triangles are walked there,
+  // with the voxels known (before it, each cell's pieces are sorted: slower).
+  std::vector<ColourSum> takeColourSums();
   static std::vector<ColourSum> takeColourSumsTogether(std::vector<Voxelizer>& shares);
   // One triangle already in voxel units.
   void addInVoxelUnits(const Vec3 v[3]);
@@ -102,6 +104,9 @@ class Voxelizer {
  private:
   void conservative(const Vec3 v[3], bool exactOnly);
   void colourTriangle(const Vec3 v[3], const SurfaceColour& colour);
+  // Walks the coloured triangles queued in `from` (this one or the shares of
+  // finishTogether), their sums kept beside `bricks`, the sorted voxels.
+  void colourQueued(const std::vector<Brick>& bricks, const std::vector<Voxelizer*>& from);
   void thin(const Vec3 v[3]);
   // Whether heights in [cLo, cHi] along axis c fall in cells of the window.
   bool cellsAlongCMeetWindow(double cLo, double cHi, double normalC, int c) const;
@@ -124,6 +129,12 @@ class Voxelizer {
   size_t crossingLimit_ = SIZE_MAX;
   VoxelizeStats stats_;
   const std::vector<Texture>* textures_ = nullptr;  // colour is on when set
+  // A coloured triangle in voxel units, walked once the voxels are known.
+  struct QueuedColour {
+    Vec3 v[3];
+    SurfaceColour colour;
+  };
+  std::vector<QueuedColour> colourQueue_;
   ColourSums colourSums_;
 };
 

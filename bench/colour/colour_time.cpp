@@ -83,8 +83,8 @@ int main(int argc, char** argv) try {
         Voxelizer coloured(grid, depth, VoxelMode::Conservative);
         coloured.enableColour(textures);
         coloured.add(mesh.triangles, mesh.colours);
-        const std::vector<ColourSum> sums = coloured.takeColourSums();
         voxelCount = coloured.finish().voxelCount();
+        const std::vector<ColourSum> sums = coloured.takeColourSums();
         colourTime = std::min(colourTime, cpuSeconds() - t0);
         colouredCount = sums.size();
         digest = colourSumsDigest(sums);

@@ -57,9 +57,9 @@ inline OctreeColouring colourOctree(const ColouredMesh& m, int depth, const std:
   Voxelizer v(fitGrid(m.bounds, depth, name), depth, VoxelMode::Conservative);
   v.enableColour(m.textures);
   v.add(m.triangles, m.colours);
-  const std::vector<ColourSum> sums = v.takeColourSums();
   OctreeColouring out;
   out.set = v.finish();
+  const std::vector<ColourSum> sums = v.takeColourSums();
   out.dag = reduceToDag(buildSvo(out.set));
   out.preorder = octreeColours(out.dag.view(), countOctreeNodes(out.dag.view()),
                                voxelColoursOf(out.set, sums));
