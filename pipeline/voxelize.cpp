@@ -1260,7 +1260,7 @@ void Voxelizer::setMemoryLimit(uint64_t bytes) {
   // in build.cpp); a crossing 16, twice while its vector grows.
   bricks_.setLimit(size_t(bytes / 64));
   crossingLimit_ = size_t(bytes / 32);
-  // The colour sums (40 bytes a voxel, beside the bricks) and the queued
+  // The colour sums (32 bytes a voxel, beside the bricks) and the queued
   // triangles get the same share: the tile estimate gives colour 16 times the
   // shape's bytes a voxel (budget.cpp).
   colourSums_.setLimit(bytes);
