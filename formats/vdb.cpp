@@ -15,9 +15,11 @@
 #include <mutex>
 #include <fcntl.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "formats/vdb_bricks.h"
@@ -266,18 +268,19 @@ class PipeReader {
 class ColourLookup {
  public:
   ColourLookup(const openvdb::GridBase::Ptr& grid, const openvdb::GridBase& mask,
-               const std::string& path)
+               const openvdb::CoordBBox& box, double voxelSize, const std::string& path)
       : where_(path + ": grid '" + grid->getName() + "'"), maskName_(mask.getName()) {
     if (auto s = openvdb::gridPtrCast<openvdb::Vec3SGrid>(grid))
       single_.emplace(s->getConstAccessor()), singleGrid_ = s;
     else if (auto d = openvdb::gridPtrCast<openvdb::Vec3DGrid>(grid))
       twice_.emplace(d->getConstAccessor()), doubleGrid_ = d;
     else
-      throw Error(ErrorKind::Input, where_ + ": type '" + grid->type() +
+      throw Error(ErrorKind::Input, where_ + ": type '" + grid->valueType() +
                                         "' is not a colour grid (want vec3s or vec3d)");
-    if (grid->transform() != mask.transform())
-      throw Error(ErrorKind::Input, where_ + ": its transform is not grid '" + maskName_ +
-                                        "''s, so its voxels are not the mask's");
+    if (!sameVoxels(grid->transform(), mask.transform(), box, voxelSize))
+      throw Error(ErrorKind::Input, where_ + ": its voxels are not grid '" + maskName_ +
+                                        "''s (its transform is not linear, or places a corner "
+                                        "of the mask's voxels 1/1000 of a voxel or more away)");
   }
 
   std::array<uint16_t, 3> at(const openvdb::Coord& c) {
@@ -307,6 +310,23 @@ class ColourLookup {
   }
 
  private:
+  // An affine map that agrees with the mask's at the corners of the mask's
+  // voxels agrees inside them. Not Transform::operator==: its absolute
+  // tolerance of 1e-8 passes a small voxel's drift across a large box.
+  static bool sameVoxels(const openvdb::math::Transform& colour,
+                         const openvdb::math::Transform& mask, const openvdb::CoordBBox& box,
+                         double voxelSize) {
+    if (!colour.isLinear()) return false;
+    for (int corner = 0; corner < 8; ++corner) {
+      openvdb::Vec3d index;
+      for (int a = 0; a < 3; ++a)
+        index[a] = corner >> a & 1 ? double(box.max()[a]) + 0.5 : double(box.min()[a]) - 0.5;
+      const openvdb::Vec3d there = colour.indexToWorld(index), here = mask.indexToWorld(index);
+      for (int a = 0; a < 3; ++a)
+        if (!(std::abs(there[a] - here[a]) < 1e-3 * voxelSize)) return false;
+    }
+    return true;
+  }
   static std::string text(const openvdb::Coord& c) {
     return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " +
            std::to_string(c.z()) + ")";
@@ -323,32 +343,74 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
                      uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
                      PipeWriter& out) {
   initializeOpenVdb();
+  // The default mask is never the colour grid, with --no-colour too: its
+  // active voxels outside the mask are not voxels.
+  const std::string colourName = colourGrid.value_or(kVdbColourGrid);
   openvdb::GridBase::Ptr grid, colour;
   try {
     openvdb::io::File file(path);
     file.open();
+    // Names, types and transforms only: no grid's voxels are read to choose.
+    const openvdb::GridPtrVecPtr heads = file.readAllGridMetadata();
+    std::vector<std::string> names;
+    for (const openvdb::GridBase::Ptr& g : *heads)
+      if (g) names.push_back(g->getName());
+    // OpenVDB keeps grids of one name (the second reads as "NAME[1]") and
+    // readGrid takes the first: which was meant is not known.
+    const auto refuseTwice = [&](const std::string& name) {
+      const auto n = std::count(names.begin(), names.end(), name);
+      if (n > 1)
+        throw Error(ErrorKind::Input, path + ": " + std::to_string(n) + " grids are named '" +
+                                          name + "': which is meant is not known");
+    };
+    std::optional<std::string> maskName = gridName;
     if (gridName) {
+      refuseTwice(*gridName);  // before OpenVDB's hasGrid warns of it
       if (!file.hasGrid(*gridName))
         throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
-      grid = file.readGrid(*gridName);
     } else {
-      auto grids = file.getGrids();
-      if (!grids || grids->empty())
-        throw Error(ErrorKind::Input, path + ": the file holds no grids");
-      grid = (*grids)[0];
+      if (names.empty()) throw Error(ErrorKind::Input, path + ": the file holds no grids");
       // The first other than the colour grid (OpenVDB lists them by name: "colour" < "svodag").
-      for (const openvdb::GridBase::Ptr& g : *grids)
-        if (colourGrid && g && g->getName() != *colourGrid) {
-          grid = g;
+      for (const std::string& name : names)
+        if (name != colourName) {
+          maskName = name;
           break;
         }
+      if (!maskName)
+        throw Error(ErrorKind::Input,
+                    path + ": the file holds no grid other than the colour grid '" + colourName +
+                        "' (--grid '" + colourName + "' takes its voxels)");
     }
-    if (grid && colourGrid && grid->getName() != *colourGrid && file.hasGrid(*colourGrid))
+    if (colourGrid) {
+      // "Colour" or "colour " was meant as the colour grid: as the mask (it
+      // sorts first) or left out, the import would be silently wrong.
+      const auto folded = [](std::string name) {
+        const size_t first = name.find_first_not_of(" \t\n\r\f\v");
+        const size_t last = name.find_last_not_of(" \t\n\r\f\v");
+        name = first == std::string::npos ? "" : name.substr(first, last - first + 1);
+        std::transform(name.begin(), name.end(), name.begin(),
+                       [](unsigned char c) { return char(std::tolower(c)); });
+        return name;
+      };
+      for (const std::string& name : names)
+        if (name != *colourGrid && name != gridName && folded(name) == folded(*colourGrid))
+          throw Error(ErrorKind::Input, path + ": grid '" + name +
+                                            "' is named like the colour grid '" + *colourGrid +
+                                            "' but is not it (--colour-grid '" + name +
+                                            "' takes it as the colour grid, --grid as the voxels)");
+    }
+    grid = file.readGrid(*maskName);
+    if (colourGrid && *maskName != *colourGrid &&
+        std::count(names.begin(), names.end(), *colourGrid) > 0) {
+      refuseTwice(*colourGrid);
       colour = file.readGrid(*colourGrid);
+    }
     file.close();
   } catch (const openvdb::Exception& e) {
     throw Error(ErrorKind::Input, corrupt(path, std::string("OpenVDB: ") + e.what()));
   }
+  // The file may be changed here (tests/vdb_changed_test.sh): the voxels are read from here on.
+  crashPoint("vdb-grids-read");
   if (!grid) throw Error(ErrorKind::Input, corrupt(path, "OpenVDB read no grid"));
   const std::string where = path + ": grid '" + grid->getName() + "'";
 
@@ -368,7 +430,7 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
   std::optional<ColourLookup> colours;
-  if (colour) colours.emplace(colour, *grid, path);
+  if (colour) colours.emplace(colour, *grid, box, voxelSize, path);
   // Active tiles expand to voxels, 8 bytes each on their way (16 with a
   // colour): refuse what would not fit.
   if (double(grid->activeVoxelCount()) * (colours ? 16 : 8) > double(memoryLimit))
@@ -526,6 +588,13 @@ std::string validUtf8(const std::string& name) {
       .get<std::string>();
 }
 
+// The same file with the same bytes, as far as the file system tells.
+bool sameFile(const struct stat& a, const struct stat& b) {
+  return a.st_dev == b.st_dev && a.st_ino == b.st_ino && a.st_size == b.st_size &&
+         a.st_mtim.tv_sec == b.st_mtim.tv_sec && a.st_mtim.tv_nsec == b.st_mtim.tv_nsec &&
+         a.st_ctim.tv_sec == b.st_ctim.tv_sec && a.st_ctim.tv_nsec == b.st_ctim.tv_nsec;
+}
+
 // The keys in ascending order, each once, their colours with them: the
 // voxels' Morton order, the set's.
 void sortWithColours(std::vector<uint64_t>& keys, std::vector<std::array<uint16_t, 3>>& colours) {
@@ -548,11 +617,15 @@ void sortWithColours(std::vector<uint64_t>& keys, std::vector<std::array<uint16_
 
 ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName,
                          uint64_t memoryLimit, const std::optional<std::string>& colourGrid) {
+  struct stat before {};
   {
     // Not the file's content: a missing or unreadable file is an I/O error.
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
     if (fd < 0) throwIoError(path, "cannot open", errno);
+    const int statted = ::fstat(fd, &before);
+    const int err = errno;
     ::close(fd);
+    if (statted != 0) throwIoError(path, "cannot stat", err);
   }
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0)
@@ -635,6 +708,11 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   int status = 0;
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
+  // A file changed while the child read it explains whatever the child saw
+  // (a SIGBUS of a truncated mapping, garbage, or voxels that look right).
+  struct stat after {};
+  if (::stat(path.c_str(), &after) != 0 || !sameFile(before, after))
+    throw Error(ErrorKind::Io, path + ": the file changed while being read");
   if (childError) throw *childError;
   const bool exitedWell = WIFEXITED(status) && WEXITSTATUS(status) == 0;
   if (!done || !exitedWell || !fault.empty())

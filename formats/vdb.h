@@ -67,7 +67,9 @@ struct ImportedVolume {
 
 // Takes the active voxels (and active tiles) of one grid of any standard
 // type (BoolGrid and MaskGrid among them): the named one, or the first grid
-// of the file other than `colourGrid` (OpenVDB lists them by name). OpenVDB reads the file in a
+// of the file other than `colourGrid` (kVdbColourGrid when nullopt; none
+// other is an error; OpenVDB lists them by name); a name asked for that two
+// grids have is an error. OpenVDB reads the file in a
 // child process that streams the voxels back: a corrupt file that crashes OpenVDB, or asks it for
 // more memory than there is, is Error(Input) "PATH: corrupt or unreadable OpenVDB file (...)", and
 // svodag goes on. The transform must be an axis-aligned uniform scale and translation. Without
@@ -77,10 +79,13 @@ struct ImportedVolume {
 // (its address space is limited to that), and a grid whose voxels would take
 // more is refused.
 // A grid named `colourGrid` (other than the mask's) gives the voxels'
-// colours: a Vec3SGrid or Vec3DGrid of linear-light values with the mask's
-// transform, active at every voxel of the mask (its other active voxels are
-// left out); each channel finite and not negative, above 1 taken as 1.
-// Anything else is Error(Input) naming the file, the grid and the voxel.
+// colours: a Vec3SGrid or Vec3DGrid of linear-light values whose linear
+// transform places the corners of the mask's voxels within 1/1000 of a voxel
+// of the mask's, active at every voxel of the mask (its other active voxels
+// are left out); each channel finite and not negative, above 1 taken as 1.
+// Another grid named like it but for case and spaces ("Colour ") is refused.
+// Anything else is Error(Input) naming the file, the grid and the voxel. A
+// file changed while it is read (size, times or inode) is Error(Io).
 // Without such a grid (or with `colourGrid` nullopt) there is no colour.
 ImportedVolume importVdb(const std::string& path, const std::optional<std::string>& gridName,
                          uint64_t memoryLimit,
