@@ -69,6 +69,9 @@ bool isMeshName(std::string name) {
   return false;
 }
 
+// A file system that is full answers 507 (Insufficient Storage), anything else 500.
+int storageStatus(int err) { return err == ENOSPC || err == EDQUOT ? 507 : 500; }
+
 struct ArchiveCloser {
   void operator()(archive* a) const { archive_read_free(a); }
 };
@@ -136,8 +139,10 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
     for (size_t k = 0; k < folderCount; ++k) {
       path += (k ? "/" : "") + parts[k];
       if (files.count(path)) refuse(400, at + "a folder where a file is");
-      if (folders.insert(path).second && ::mkdirat(dir, parts[k].c_str(), 0700) != 0)
-        refuse(500, at + "cannot make its folder: " + std::strerror(errno));
+      if (folders.insert(path).second && ::mkdirat(dir, parts[k].c_str(), 0700) != 0) {
+        const int err = errno;
+        refuse(storageStatus(err), at + "cannot make its folder: " + std::strerror(err));
+      }
       const int next =
           ::openat(dir, parts[k].c_str(), O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
       if (next < 0) refuse(500, at + "cannot open its folder: " + std::strerror(errno));
@@ -150,7 +155,10 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
       refuse(400, at + "named twice in the archive");
     Fd out{::openat(dir, parts.back().c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC,
                     0600)};
-    if (out.fd < 0) refuse(500, at + "cannot write it: " + std::strerror(errno));
+    if (out.fd < 0) {
+      const int err = errno;
+      refuse(storageStatus(err), at + "cannot write it: " + std::strerror(err));
+    }
     char buffer[1 << 16];
     for (;;) {
       const la_ssize_t n = archive_read_data(a.get(), buffer, sizeof buffer);
@@ -163,7 +171,10 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
       for (const char* p = buffer; p < buffer + n;) {
         const ssize_t w = ::write(out.fd, p, size_t(buffer + n - p));
         if (w < 0 && errno == EINTR) continue;
-        if (w <= 0) refuse(507, at + "cannot store it (disk full?)");
+        if (w <= 0) {
+          const int err = w < 0 ? errno : ENOSPC;  // a write of nothing: no room
+          refuse(storageStatus(err), at + "cannot store it: " + std::strerror(err));
+        }
         p += w;
       }
     }

@@ -72,6 +72,7 @@ struct Request {
   uint64_t received = 0;
   bool tooLarge = false;
   bool writeFailed = false;
+  int writeError = 0;  // errno of the failed write
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
   std::atomic<int>* arriving =
@@ -798,7 +799,8 @@ struct Server::State {
       if (req.writeFailed) {
         std::filesystem::remove(req.uploadPath);
         return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
-                         "cannot store the upload (disk full?)");
+                         std::string("cannot store the upload: ") +
+                             (req.writeError ? std::strerror(req.writeError) : "a short write"));
       }
       Json j = Json::object();
       std::string bad;
@@ -871,7 +873,11 @@ struct Server::State {
         }
         std::filesystem::remove(req.uploadPath);
       } else {
-        std::filesystem::rename(req.uploadPath, folder + "/" + mesh);
+        std::error_code moved;
+        std::filesystem::rename(req.uploadPath, folder + "/" + mesh, moved);
+        if (moved)
+          return failInFolder(MHD_HTTP_INSUFFICIENT_STORAGE,
+                              "cannot store the upload: " + moved.message());
       }
       req.uploadPath.clear();
       build.inputPath = folder + "/" + mesh;
@@ -880,7 +886,16 @@ struct Server::State {
       build.uploadFolder = folder;
       build.sideFilesUnder = folder;
     }
-    const std::optional<std::string> submitted = jobs.submit(build);
+    std::optional<std::string> submitted;
+    try {
+      submitted = jobs.submit(build);
+    } catch (const Error& e) {
+      // The job's record did not fit (a full disk): its upload goes with the answer.
+      std::error_code ignored;
+      if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
+      return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                       std::string("cannot record the job (disk full?): ") + e.what());
+    }
     if (!submitted) {
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build));
       return queueFull(c, req);
@@ -919,6 +934,7 @@ struct Server::State {
       if (n < 0 && errno == EINTR) continue;
       if (n <= 0) {
         req.writeFailed = true;
+        req.writeError = n < 0 ? errno : 0;
         ::close(req.uploadFd);
         req.uploadFd = -1;
         return;

@@ -103,6 +103,9 @@ target_link_libraries(make_lattice_dag PRIVATE svodag::formats)
 add_test(NAME serve_attack
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply
           $<TARGET_FILE:make_lattice_dag>)
+add_test(NAME serve_disk_full
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_disk_full_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+set_tests_properties(serve_disk_full PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME serve_colour
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_colour_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/colour)
 add_test(NAME resume_after_kill
