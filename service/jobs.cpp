@@ -262,6 +262,7 @@ void JobRunner::stop() {
       if (live.pid > 0) ::kill(live.pid, SIGKILL);
   }
   wake_.notify_all();
+  stopped_.notify_all();
   for (auto& t : workers_) t.join();
   workers_.clear();
 }
@@ -365,8 +366,7 @@ void JobRunner::work() {
       run(id);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "svodag-serve: job %s: %s\n", id.c_str(), e.what());
-      removeWork(id);
-      setState(id, JobState::Failed, relativeTo(e.what(), config_.root));
+      if (record(id, JobState::Failed, relativeTo(e.what(), config_.root))) removeWork(id);
     }
     std::lock_guard lock(mutex_);
     live_.erase(id);
@@ -383,11 +383,28 @@ void JobRunner::finish(const std::string& id, const BuildRequest& request, JobSt
   // The end is recorded first: a server that dies before the files go
   // leaves debris its successor removes, never a job that runs again
   // without its upload or work.
-  setState(id, state, errorForClients(error, config_.root, request));
+  crashPoint("job-ended");  // tests/serve_disk_full_test.sh fills the disk here
+  if (!record(id, state, errorForClients(error, config_.root, request))) return;
   crashPoint("job-finish");  // tests kill the server here
   // Nothing resumes an ended job: its work directory and upload go.
   removeWork(id);
   removeUpload(request);
+}
+
+bool JobRunner::record(const std::string& id, JobState state, const std::string& error) {
+  for (bool told = false;;) {
+    try {
+      setState(id, state, error);
+      return true;
+    } catch (const Error& e) {
+      if (!told)
+        std::fprintf(stderr, "svodag-serve: job %s: its end is not recorded yet, retrying: %s\n",
+                     id.c_str(), e.what());
+      told = true;
+    }
+    std::unique_lock lock(mutex_);
+    if (stopped_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_; })) return false;
+  }
 }
 
 void JobRunner::removeUpload(const BuildRequest& request) {

@@ -133,6 +133,11 @@ class JobRunner {
   // error (as a client may see it) recorded.
   void finish(const std::string& id, const BuildRequest& request, JobState state,
               const std::string& error);
+  // setState, again each second while the database cannot be written (a
+  // full disk): a job's end is recorded before its files go, and a failed
+  // write killed the server. False when the runner stops first (the job
+  // stays "running" and runs again at the next start).
+  bool record(const std::string& id, JobState state, const std::string& error);
   void removeWork(const std::string& id);          // ROOT/.work/ID, if there is one
   void removeUpload(const BuildRequest& request);  // its folder (or file), if it is an upload
   std::optional<JobStatus> loadLocked(const std::string& id);
@@ -141,7 +146,8 @@ class JobRunner {
   int rootLock_ = -1;  // ROOT/.svodag-serve/lock, flock'ed for the runner's life
   std::mutex mutex_;   // the database, the queue and `live_`
   std::condition_variable wake_;
-  struct Database;  // the open SQLite database (jobs.cpp)
+  std::condition_variable stopped_;  // record()'s wait between tries ends with the runner
+  struct Database;                   // the open SQLite database (jobs.cpp)
   std::unique_ptr<Database> db_;
   std::vector<std::string> queue_;  // job ids, oldest first
   std::map<std::string, Live> live_;

@@ -12,8 +12,15 @@
 #   - an upload that fits the disk to its last page, leaving no room for
 #     the job's record, is 507, its folder gone;
 #   - a build whose output write finds the disk full fails with the build's
-#     message, leaves no partial file, and its end is recorded: the server
-#     goes on answering (and builds again once there is room);
+#     message, leaves no partial file and no work directory;
+#   - a job whose end cannot be recorded (the server held at job-ended
+#     while the disk fills) stays "running" while the server answers, and
+#     is recorded done, its DAG whole, once there is room (it was recorded
+#     failed, "jobs database: database or disk is full", or killed the
+#     server);
+#   - slow clients holding every upload slot are 503 for others until
+#     --request-timeout closes them; two archives of the same member names
+#     build side by side;
 #   - a server killed while an upload arrives removes it when it starts again.
 # Every client and build is held at a known point: a raw client sends half
 # its body and waits for the test, a build stops at SVODAG_CRASH_AT.
@@ -186,21 +193,26 @@ uploads_empty "the failed build"
 [ -z "$(ls -A "$root/.work")" ] || fail "its work directory is left: $(ls -A "$root/.work")"
 stop_server
 
-# --- a build that finishes on a full disk: its end cannot be recorded yet --------------
-SVODAG_CRASH_AT=output-renamed:1:stop serve_here
-held_build
-late=$held_job
+# --- a build that ends on a full disk: its end cannot be recorded yet -----------------
+# The server is held where a job's end is recorded (job-ended), the disk is
+# filled, and the server let go: the record fails (SQLITE_FULL), which threw
+# out of the worker and killed the server. It must go on answering, hold the
+# job "running" until there is room, then record it done, its DAG whole.
+SVODAG_CRASH_AT=job-ended:1:stop serve_here
+[ "$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh")" = 202 ] ||
+  fail "the build to end on a full disk: $(cat "$work/body")"
+late=$(job_of "$work/body")
+wait_stopped "$pid"
 fill
-kill -CONT "$build_pid"
-# Until the server has reaped it: its end is then being recorded on the full disk.
-for _ in $(seq 3000); do [ -e "/proc/$build_pid" ] || break; sleep 0.1; done
-[ -e "/proc/$build_pid" ] && fail "the build never ended"
-[ "$(code GET /v1/dags)" = 200 ] || fail "the server stopped answering after a build ended on a full disk"
-kill -0 "$pid" || fail "the server died"
+kill -CONT "$pid"
+[ "$(code GET "/v1/builds/$late")" = 200 ] || fail "the server stopped answering after a build ended on a full disk"
+grep -q '"state":"running"' "$work/body" || fail "a job whose end is not recorded: $(cat "$work/body")"
+for _ in $(seq 3000); do grep -q "its end is not recorded yet" "$work/serve.err" && break; sleep 0.1; done
+grep -q "its end is not recorded yet" "$work/serve.err" || fail "the server did not say why"
 unfill
 wait_for "$late" done
 [ "$(code GET "/v1/dags/$late")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
-  fail "the build that finished on a full disk lost its DAG"
+  fail "the build that ended on a full disk lost its DAG"
 stop_server
 
 # --- slow clients holding every upload slot ---------------------------------------------
