@@ -15,9 +15,11 @@
 #include "core/error.h"
 #include "core/morton.h"
 #include "formats/colour_attribute.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 #include "formats/vdb.h"
 #include "pipeline/build.h"
+#include "pipeline/octree_colours.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag {
@@ -343,6 +345,34 @@ TEST(VdbHostile, EveryColouredTestMeshRoundTrips) {
     EXPECT_EQ(back.contents().levelChecksums, b.levelChecksums) << mesh;
     EXPECT_EQ(back.contents().colour->levelColours(6), b.colour->levelColours(6)) << mesh;
   }
+}
+
+// The same for every valid coloured file of the reader's corpus (lossless,
+// bounded, compact): the voxels and their 8-bit colours come back.
+TEST(VdbHostile, EveryColouredCorpusFileRoundTrips) {
+  const testing::ScratchDir dir("svodag-vdb-hostile");
+  const std::string corpus = std::string(SVODAG_SOURCE_DIR) + "/tests/corpus/svdag/";
+  int files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(corpus)) {
+    const std::string name = entry.path().filename().string();
+    if (!name.starts_with("valid-colour-")) continue;
+    ++files;
+    const SvdagFile file = SvdagFile::open(entry.path().string());
+    const SvdagContents& c = file.contents();
+    ASSERT_TRUE(c.colour) << name;
+    const VoxelSet voxels =
+        c.compactLevels.empty() ? decodeDag(c.dag) : decodeCompactDag(c.dag.depth, c.compactLevels);
+    const std::vector<Srgb8> colours = c.colour->levelColours(c.dag.depth);
+    const std::string vdb = dir.file(name + ".vdb");
+    exportVdb(voxels, c.transform, vdb, "svodag", VdbGridType::Bool, colours);
+    const ImportedVolume back = importVdb(vdb, std::nullopt, kMemory);
+    EXPECT_EQ(back.voxels, voxels) << name;
+    ASSERT_EQ(back.colours.size(), colours.size()) << name;
+    for (size_t i = 0; i < colours.size(); ++i)
+      for (size_t k = 0; k < 3; ++k)
+        ASSERT_EQ(linear16ToSrgb8(back.colours[i][k]), colours[i][k]) << name << " voxel " << i;
+  }
+  EXPECT_GE(files, 4);
 }
 
 }  // namespace svodag
