@@ -1,6 +1,7 @@
 #include "formats/vdb.h"
 
 #include <nlohmann/json.hpp>
+#include <openvdb/io/Stream.h>
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
@@ -12,6 +13,7 @@
 #include <csignal>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <fcntl.h>
 #include <sys/resource.h>
@@ -348,15 +350,27 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
   const std::string colourName = colourGrid.value_or(kVdbColourGrid);
   openvdb::GridBase::Ptr grid, colour;
   try {
-    openvdb::io::File file(path);
-    file.open();
-    // Names, types and transforms only: no grid's voxels are read to choose.
-    const openvdb::GridPtrVecPtr heads = file.readAllGridMetadata();
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throwIoError(path, "cannot open", errno);
+    // A read past the end (a file cut short) throws at once: OpenVDB took a
+    // failed read's garbage as a size (an 87 KB cut took 18 s and 9 GB).
+    in.exceptions(std::ios::failbit | std::ios::badbit);
+    openvdb::io::Stream stream(in, /*delayLoad=*/false);
+    // By name, as OpenVDB's File lists them (the first of a name first).
+    std::vector<openvdb::GridBase::Ptr> grids;
+    for (const openvdb::GridBase::Ptr& g : *stream.getGrids())
+      if (g) grids.push_back(g);
+    std::stable_sort(grids.begin(), grids.end(),
+                     [](const auto& a, const auto& b) { return a->getName() < b->getName(); });
     std::vector<std::string> names;
-    for (const openvdb::GridBase::Ptr& g : *heads)
-      if (g) names.push_back(g->getName());
-    // OpenVDB keeps grids of one name (the second reads as "NAME[1]") and
-    // readGrid takes the first: which was meant is not known.
+    for (const openvdb::GridBase::Ptr& g : grids) names.push_back(g->getName());
+    const auto named = [&](const std::string& name) {
+      for (const openvdb::GridBase::Ptr& g : grids)
+        if (g->getName() == name) return g;
+      return openvdb::GridBase::Ptr();
+    };
+    // OpenVDB keeps grids of one name (File::readGrid took the first):
+    // which was meant is not known.
     const auto refuseTwice = [&](const std::string& name) {
       const auto n = std::count(names.begin(), names.end(), name);
       if (n > 1)
@@ -365,8 +379,8 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
     };
     std::optional<std::string> maskName = gridName;
     if (gridName) {
-      refuseTwice(*gridName);  // before OpenVDB's hasGrid warns of it
-      if (!file.hasGrid(*gridName))
+      refuseTwice(*gridName);
+      if (!named(*gridName))
         throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
     } else {
       if (names.empty()) throw Error(ErrorKind::Input, path + ": the file holds no grids");
@@ -399,17 +413,17 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
                                             "' but is not it (--colour-grid '" + name +
                                             "' takes it as the colour grid, --grid as the voxels)");
     }
-    grid = file.readGrid(*maskName);
-    if (colourGrid && *maskName != *colourGrid &&
-        std::count(names.begin(), names.end(), *colourGrid) > 0) {
+    grid = named(*maskName);
+    if (colourGrid && *maskName != *colourGrid && named(*colourGrid)) {
       refuseTwice(*colourGrid);
-      colour = file.readGrid(*colourGrid);
+      colour = named(*colourGrid);
     }
-    file.close();
   } catch (const openvdb::Exception& e) {
     throw Error(ErrorKind::Input, corrupt(path, std::string("OpenVDB: ") + e.what()));
+  } catch (const std::ios_base::failure&) {
+    throw Error(ErrorKind::Input, corrupt(path, "it ends before its grids do"));
   }
-  // The file may be changed here (tests/vdb_changed_test.sh): the voxels are read from here on.
+  // The file is read; a change from here on is caught too (tests/vdb_changed_test.sh).
   crashPoint("vdb-grids-read");
   if (!grid) throw Error(ErrorKind::Input, corrupt(path, "OpenVDB read no grid"));
   const std::string where = path + ": grid '" + grid->getName() + "'";

@@ -68,8 +68,9 @@ struct ImportedVolume {
 // Takes the active voxels (and active tiles) of one grid of any standard
 // type (BoolGrid and MaskGrid among them): the named one, or the first grid
 // of the file other than `colourGrid` (kVdbColourGrid when nullopt; none
-// other is an error; OpenVDB lists them by name); a name asked for that two
-// grids have is an error. OpenVDB reads the file in a
+// other is an error; by name, as OpenVDB's File lists them); a name asked
+// for that two grids have is an error. OpenVDB reads the file (a stream
+// that throws at a read past its end: a file cut short) in a
 // child process that streams the voxels back: a corrupt file that crashes OpenVDB, or asks it for
 // more memory than there is, is Error(Input) "PATH: corrupt or unreadable OpenVDB file (...)", and
 // svodag goes on. The transform must be an axis-aligned uniform scale and translation. Without

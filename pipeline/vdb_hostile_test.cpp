@@ -297,7 +297,8 @@ TEST(VdbHostile, CorruptColouredFilesAreTheFilesFault) {
   int refused = 0;
   for (int i = 0; i < 60; ++i) {
     std::string bytes = original;
-    if (i % 4 == 3)
+    const bool cut = i % 4 == 3;
+    if (cut)
       bytes.resize(random() % bytes.size());
     else
       for (int flips = 1 + int(random() % 3); flips > 0; --flips)
@@ -310,6 +311,11 @@ TEST(VdbHostile, CorruptColouredFilesAreTheFilesFault) {
       EXPECT_TRUE(e.kind() == ErrorKind::Input || e.kind() == ErrorKind::Usage)
           << i << ": " << e.what();
       EXPECT_EQ(std::string(e.what()).rfind(mutant + ": ", 0), 0u) << i << ": " << e.what();
+      // Said at the first read past the end: OpenVDB took such a read's
+      // garbage as a size, and an 87 KB cut took 18 s and 9 GB to fail.
+      if (cut)
+        EXPECT_NE(std::string(e.what()).find("it ends before its grids do"), std::string::npos)
+            << i << ": " << e.what();
     }
   }
   EXPECT_GT(refused, 15);
