@@ -279,6 +279,12 @@ class ColourLookup {
     else
       throw Error(ErrorKind::Input, where_ + ": type '" + grid->valueType() +
                                         "' is not a colour grid (want vec3s or vec3d)");
+    // svodag writes "linear"; a file that says its values are otherwise
+    // (sRGB codes) would be read as the wrong colours.
+    if (const auto encoding = grid->getMetadata<openvdb::StringMetadata>("svodag_colour");
+        encoding && encoding->value() != "linear")
+      throw Error(ErrorKind::Input, where_ + ": svodag_colour is '" + encoding->value() +
+                                        "': only linear light is read");
     if (!sameVoxels(grid->transform(), mask.transform(), box, voxelSize))
       throw Error(ErrorKind::Input, where_ + ": its voxels are not grid '" + maskName_ +
                                         "''s (its transform is not linear, or places a corner "

@@ -250,6 +250,11 @@ TEST(VdbHostile, MetadataThatLiesIsCheckedBeforeItIsUsed) {
     EXPECT_EQ(v.voxels.depth, 7) << lie;
     EXPECT_EQ(colourAt(v, voxels[1], voxels[0]), (std::array<uint16_t, 3>{0, 65535, 0})) << lie;
   }
+  // A colour grid that says its values are not linear light.
+  auto srgb = colour("colour", voxels);
+  srgb->insertMeta("svodag_colour", openvdb::StringMetadata("srgb"));
+  writeFile(path, {mask(voxels), srgb});
+  expectRefused(path, "grid 'colour': svodag_colour is 'srgb': only linear light is read");
   for (const double scale : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(),
                              std::numeric_limits<double>::infinity()}) {
     auto m = mask(voxels);
