@@ -9,24 +9,19 @@ data=$2
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail() { echo "colour_memory_test: FAIL: $*" >&2; exit 1; }
+. "$(dirname "$0")/memory_bar_lib.sh"
 
 # The head scan's PLY (vertex colours) at depth 12 on one thread: its
 # counts held as u64 beside its mapped levels took 2.6 times 64 MiB.
-/usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/small.svdag" \
-  --depth 12 --threads 1 --memory 64M --progress none >"$work/out" 2>&1 ||
-  fail "the build with --memory 64M failed: $(cat "$work/out")"
-kb=$(cat "$work/rss")
-[ "$kb" -le $((64 * 1024 * 11 / 10)) ] ||
-  fail "the coloured depth-12 build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MiB)"
+kb=$(peak_kb "$work" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/small.svdag" \
+  --depth 12 --threads 1 --memory 64M --progress none)
+within_bar "$kb" 64 "the coloured depth-12 build with --memory 64M"
 "$svodag" verify "$work/small.svdag" >/dev/null || fail "verify of the --memory 64M file"
 # The same with compact levels: the writer's counts of a compact DAG in
 # their widths, each compact level unmapped once counted (at this depth the
 # counts as u64 stayed under the bar too: 58 MiB on main at c18c2e0).
-/usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/compact.svdag" \
-  --depth 12 --threads 1 --memory 64M --encoding compact --progress none >"$work/out" 2>&1 ||
-  fail "the compact build with --memory 64M failed: $(cat "$work/out")"
-compact_kb=$(cat "$work/rss")
-[ "$compact_kb" -le $((64 * 1024 * 11 / 10)) ] ||
-  fail "the coloured compact depth-12 build with --memory 64M peaked at $compact_kb kB (bar: 1.1 x 64 MiB)"
+compact_kb=$(peak_kb "$work" "$svodag" build "$data/LeePerrySmith.ply" -o "$work/compact.svdag" \
+  --depth 12 --threads 1 --memory 64M --encoding compact --progress none)
+within_bar "$compact_kb" 64 "the coloured compact depth-12 build with --memory 64M"
 "$svodag" verify "$work/compact.svdag" >/dev/null || fail "verify of the compact --memory 64M file"
 echo "colour_memory_test: ok ($kb kB, compact $compact_kb kB)"

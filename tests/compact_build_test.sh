@@ -15,6 +15,7 @@ mesh=$2
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 fail() { echo "compact_build_test: FAIL: $*" >&2; exit 1; }
+. "$(dirname "$0")/memory_bar_lib.sh"
 args=(build "$mesh" --depth 9 --progress none)
 
 "$svodag" "${args[@]}" -o "$dir/plain.svdag" 2>/dev/null
@@ -97,8 +98,7 @@ for shard in 0 1; do "$svodag" tile --work "$dir/plan" --shard $shard/2 --progre
 cmp -s "$dir/merged.svdag" "$dir/convert-8.svdag" || fail "plan/tile/merge --encoding compact differs"
 
 # --memory holds as for the plain build (tests/memory_test.sh's bar).
-/usr/bin/time -f "%M" -o "$dir/rss" "$svodag" build "$mesh" --depth 12 --threads 2 --memory 64M \
-  --progress none --encoding compact -o "$dir/d12.svdag" 2>/dev/null
-kb=$(cat "$dir/rss")
-[ "$kb" -le $((64 * 1024 * 11 / 10)) ] || fail "the compact depth-12 build with --memory 64M peaked at $kb kB"
+kb=$(peak_kb "$dir" "$svodag" build "$mesh" --depth 12 --threads 2 --memory 64M \
+  --progress none --encoding compact -o "$dir/d12.svdag")
+within_bar "$kb" 64 "the compact depth-12 build with --memory 64M"
 echo "compact_build_test: ok"

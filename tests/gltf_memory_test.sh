@@ -9,15 +9,13 @@ make_sphere=$2
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail() { echo "gltf_memory_test: FAIL: $*" >&2; exit 1; }
+. "$(dirname "$0")/memory_bar_lib.sh"
 
 # 1.9 M triangles, 35 MB of buffers: read into a string and copied by
 # tinygltf, they peaked at 105 MiB (main at c18c2e0); mapped, 39 MiB.
 python3 "$make_sphere" 980 "$work/sphere.glb"
-/usr/bin/time -f "%M" -o "$work/rss" "$svodag" build "$work/sphere.glb" -o "$work/sphere.svdag" \
-  --depth 8 --threads 1 --memory 64M --progress none >"$work/out" 2>&1 ||
-  fail "the build with --memory 64M failed: $(cat "$work/out")"
-kb=$(cat "$work/rss")
-[ "$kb" -le $((64 * 1024 * 11 / 10)) ] ||
-  fail "the .glb build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MiB)"
+kb=$(peak_kb "$work" "$svodag" build "$work/sphere.glb" -o "$work/sphere.svdag" \
+  --depth 8 --threads 1 --memory 64M --progress none)
+within_bar "$kb" 64 "the .glb build with --memory 64M"
 "$svodag" verify "$work/sphere.svdag" >/dev/null || fail "verify of the .glb's file"
 echo "gltf_memory_test: ok ($kb kB)"

@@ -14,11 +14,7 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail() { echo "memory_test: FAIL: $*" >&2; exit 1; }
 
-# Peak RSS in kB of a command whose output goes to $work/out.
-peak_kb() {
-  /usr/bin/time -f "%M" -o "$work/rss" "$@" >"$work/out" 2>&1 || fail "$* failed: $(cat "$work/out")"
-  cat "$work/rss"
-}
+. "$(dirname "$0")/memory_bar_lib.sh"
 
 ldd "$svodag" >"$work/ldd"
 heavy=$(grep -i -E 'libOpenImageIO|libopenvdb' "$work/ldd" || true)
@@ -26,16 +22,16 @@ heavy=$(grep -i -E 'libOpenImageIO|libopenvdb' "$work/ldd" || true)
 heavy=$(ldd "$serve" | grep -i -E 'libOpenImageIO|libopenvdb' || true)
 [ -z "$heavy" ] || fail "svodag-serve links $(echo "$heavy" | awk '{print $1}' | tr '\n' ' ')"
 
-kb=$(peak_kb "$svodag" --help)
+kb=$(peak_kb "$work" "$svodag" --help)
 [ "$kb" -lt $((20 * 1024)) ] || fail "svodag --help peaked at $kb kB (bar: 20 MB)"
-kb=$(peak_kb "$serve" --help)
+kb=$(peak_kb "$work" "$serve" --help)
 [ "$kb" -lt $((20 * 1024)) ] || fail "svodag-serve --help peaked at $kb kB (bar: 20 MB)"
 
-kb=$(peak_kb "$svodag" build "$mesh" -o "$work/d9.svdag" --depth 9 --threads 2 --progress none)
+kb=$(peak_kb "$work" "$svodag" build "$mesh" -o "$work/d9.svdag" --depth 9 --threads 2 --progress none)
 [ "$kb" -lt $((40 * 1024)) ] || fail "the depth-9 build peaked at $kb kB (bar: 40 MB)"
 
-kb=$(peak_kb "$svodag" build "$mesh" -o "$work/d12.svdag" --depth 12 --threads 2 --memory 64M --progress none)
-[ "$kb" -le $((64 * 1024 * 11 / 10)) ] || fail "the depth-12 build with --memory 64M peaked at $kb kB (bar: 1.1 x 64 MB)"
+kb=$(peak_kb "$work" "$svodag" build "$mesh" -o "$work/d12.svdag" --depth 12 --threads 2 --memory 64M --progress none)
+within_bar "$kb" 64 "the depth-12 build with --memory 64M"
 
 # svodag alone, without svodag-vdb and svodag-render beside it: its own
 # commands work, the others fail with a usage error naming the helper.

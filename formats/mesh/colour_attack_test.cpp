@@ -616,19 +616,28 @@ TEST(GltfAttack, ANodeSharedByEveryLevelCostsNoMemoryPerInstance) {
   EXPECT_EQ(triangles, (uint64_t{1} << 19) - 1);
 }
 
-TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
-  const std::string path = writeFile("shrinks.glb", glbOf(oneMeshGlbJson(36), kTriangle));
-  auto stream = openTriangleStream(path);
-  ASSERT_EQ(::truncate(path.c_str(), 20), 0);  // the BIN chunk gone
+namespace {
+
+// Reading `stream` to its end fails as `changed` changed under it.
+void expectChangedWhileRead(TriangleStream& stream, const std::string& changed) {
   std::vector<Triangle> part;
   try {
-    while (stream->next(part, 4) > 0) {
+    while (stream.next(part, 4) > 0) {
     }
     ADD_FAILURE() << "read a file that shrank";
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Io);
-    EXPECT_EQ(std::string(e.what()), fileChangedMessage(path));
+    EXPECT_EQ(std::string(e.what()), fileChangedMessage(changed));
   }
+}
+
+}  // namespace
+
+TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
+  const std::string path = writeFile("shrinks.glb", glbOf(oneMeshGlbJson(36), kTriangle));
+  auto stream = openTriangleStream(path);
+  ASSERT_EQ(::truncate(path.c_str(), 20), 0);  // the BIN chunk gone
+  expectChangedWhileRead(*stream, path);
 }
 
 TEST(GltfAttack, ABinTruncatedWhileItIsReadIsAnIoError) {
@@ -639,15 +648,7 @@ TEST(GltfAttack, ABinTruncatedWhileItIsReadIsAnIoError) {
           R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() + R"(shrinks.bin"}]})");
   auto stream = openTriangleStream(path);
   ASSERT_EQ(::truncate(bin.c_str(), 0), 0);
-  std::vector<Triangle> part;
-  try {
-    while (stream->next(part, 4) > 0) {
-    }
-    ADD_FAILURE() << "read a file that shrank";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Io);
-    EXPECT_EQ(std::string(e.what()), fileChangedMessage(bin));
-  }
+  expectChangedWhileRead(*stream, bin);
 }
 
 TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
