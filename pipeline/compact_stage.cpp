@@ -14,6 +14,7 @@
 #include <numeric>
 #include <optional>
 
+#include "core/free_vector.h"
 #include "core/error.h"
 #include "formats/compact.h"
 #include "core/parallel.h"
@@ -24,13 +25,6 @@ namespace svodag {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Lets a vector's memory go: `v = {}` would pick the initializer-list
-// assignment, which keeps the capacity (and the pages).
-template <class Vector>
-void freeVector(Vector& v) {
-  Vector().swap(v);
-}
 
 // A merged plain level read front to back, through a buffer when it is a file.
 class LevelReader {

@@ -11,6 +11,7 @@
 #endif
 
 #include "core/error.h"
+#include "core/free_vector.h"
 #include "pipeline/exact_predicates.h"
 #include "core/parallel.h"
 
@@ -742,13 +743,13 @@ void Voxelizer::colourQueued(const std::vector<Brick>& bricks,
   std::sort(order.begin(), order.end(),
             [](const auto& x, const auto& y) { return x.first < y.first; });
   for (const auto& [key, t] : order) colourTriangle(t->v, t->colour);
-  for (Voxelizer* share : from) share->colourQueue_ = {};
+  for (Voxelizer* share : from) freeVector(share->colourQueue_);
 }
 
 std::vector<ColourSum> Voxelizer::takeColourSums() {
   // Not finished: no voxels to keep the sums beside, every piece a stray.
   for (const QueuedColour& t : colourQueue_) colourTriangle(t.v, t.colour);
-  colourQueue_ = {};
+  freeVector(colourQueue_);
   return colourSums_.takeSorted();
 }
 
@@ -756,7 +757,7 @@ std::vector<ColourSum> Voxelizer::takeColourSumsTogether(std::vector<Voxelizer>&
   std::vector<ColourSums*> parts;
   for (Voxelizer& share : shares) {
     for (const QueuedColour& t : share.colourQueue_) share.colourTriangle(t.v, t.colour);
-    share.colourQueue_ = {};
+    freeVector(share.colourQueue_);
     parts.push_back(&share.colourSums_);
   }
   return ColourSums::takeSortedUnion(parts);
