@@ -11,7 +11,7 @@ namespace svodag {
 
 namespace {
 
-enum class CrashMode { Kill, Stop, Throw };
+enum class CrashMode { Kill, Stop, Throw, Spin };
 
 struct CrashSchedule {
   std::string name;
@@ -35,6 +35,8 @@ struct CrashSchedule {
       mode = CrashMode::Stop;
     else if (modeName == "throw")
       mode = CrashMode::Throw;
+    else if (modeName == "spin")
+      mode = CrashMode::Spin;
     else if (modeName != "kill")
       at = 0;  // a mode this build does not know: never act
   }
@@ -60,6 +62,9 @@ void crashPoint(const char* name) {
       break;
     case CrashMode::Throw:
       throw std::runtime_error(std::string("crash point ") + name);
+    case CrashMode::Spin:
+      for (volatile unsigned long long turns = 0;; turns = turns + 1) {
+      }
   }
 }
 

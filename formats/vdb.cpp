@@ -1,7 +1,9 @@
 #include "formats/vdb.h"
 
 #include <nlohmann/json.hpp>
+#include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/Stream.h>
+#include <openvdb/io/io.h>
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
@@ -11,6 +13,7 @@
 #include <cmath>
 #include <cstdio>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -197,6 +200,45 @@ namespace {
 constexpr uint32_t kKeysPerRecord = 1 << 16;
 constexpr uint32_t kLongestText = 1 << 16;
 
+// The reader's CPU time is bounded (RLIMIT_CPU): a corrupt file may send
+// OpenVDB into a loop that allocates nothing. Reading may take the floor
+// plus 1 s per 4 MiB of file and per 16 MiB of the memory it may fill
+// (decompressed); expanding the grid, the floor again plus 1 s per Mi active
+// voxels: each 10 times and more what it takes (a 258 MB grid is read in
+// 0.6 s, 64 Mi voxels imported in 6.8 s).
+constexpr uint64_t kDefaultCpuFloorSeconds = 60;
+constexpr uint64_t kFileBytesPerCpuSecond = uint64_t{4} << 20;
+constexpr uint64_t kMemoryBytesPerCpuSecond = uint64_t{16} << 20;
+constexpr uint64_t kVoxelsPerCpuSecond = uint64_t{1} << 20;
+
+// The floor: SVODAG_VDB_CPU_SECONDS when set (tests use 1), else 60 s.
+uint64_t cpuFloorSeconds() {
+  const char* text = std::getenv("SVODAG_VDB_CPU_SECONDS");
+  if (!text || !*text) return kDefaultCpuFloorSeconds;
+  char* end = nullptr;
+  const unsigned long long seconds = std::strtoull(text, &end, 10);
+  return *end == 0 && seconds > 0 ? seconds : kDefaultCpuFloorSeconds;
+}
+
+// CPU seconds the reader may take for a file of `fileBytes` under `memoryLimit`.
+uint64_t readCpuSeconds(uint64_t fileBytes, uint64_t memoryLimit) {
+  return cpuFloorSeconds() + fileBytes / kFileBytesPerCpuSecond +
+         memoryLimit / kMemoryBytesPerCpuSecond;
+}
+
+// CPU seconds (user and system) this process has used, rounded up.
+uint64_t cpuSecondsUsed() {
+  struct rusage usage {};
+  ::getrusage(RUSAGE_SELF, &usage);
+  return uint64_t(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) + 1;
+}
+
+// From here on SIGXCPU ends the process past `seconds` of CPU in all.
+void limitCpuSeconds(uint64_t seconds) {
+  const struct rlimit cpu { rlim_t(seconds), RLIM_INFINITY };
+  ::setrlimit(RLIMIT_CPU, &cpu);
+}
+
 std::string corrupt(const std::string& path, const std::string& why) {
   return path + ": corrupt or unreadable OpenVDB file (" + why + ")";
 }
@@ -346,6 +388,91 @@ class ColourLookup {
   std::optional<openvdb::Vec3DGrid::ConstAccessor> twice_;
 };
 
+// A file's grids by name, read only when asked for. OpenVDB's Stream reads
+// every grid (a 256 MB grid beside a mask of 8 voxels took 284 MB, and
+// failed under --memory 128M); a file io::File wrote holds each grid's
+// offsets in its descriptor, so the grids not taken are skipped by seeking.
+// A file without offsets (io::Stream's) or with instances (grids sharing a
+// tree) is read whole, as Stream reads it.
+class GridIndex : public openvdb::io::Archive {
+ public:
+  GridIndex(std::istream& in, const std::string& path) : in_(in), path_(path) {
+    in_.seekg(0, std::ios::end);
+    const int64_t size = int64_t(in_.tellg());
+    in_.seekg(0);
+    readHeader(in_);
+    if (!inputHasGridOffsets() || !readDescriptors(size)) {
+      in_.seekg(0);
+      stream_ = std::make_unique<openvdb::io::Stream>(in_, /*delayLoad=*/false);
+      for (const openvdb::GridBase::Ptr& g : *stream_->getGrids())
+        if (g) entries_.push_back({g->getName(), {}, g});
+    }
+    // By name, as OpenVDB's File lists them (the first of a name first).
+    std::stable_sort(entries_.begin(), entries_.end(),
+                     [](const Entry& a, const Entry& b) { return a.name < b.name; });
+  }
+  std::vector<std::string> names() const {
+    std::vector<std::string> names;
+    for (const Entry& e : entries_) names.push_back(e.name);
+    return names;
+  }
+  // The first grid named `name`, read now if it was skipped; null if none.
+  openvdb::GridBase::Ptr grid(const std::string& name) {
+    for (Entry& e : entries_) {
+      if (e.name != name) continue;
+      if (!e.grid) {
+        e.descriptor.seekToGrid(in_);
+        openvdb::GridBase::Ptr grid = openvdb::GridBase::createGrid(e.descriptor.gridType());
+        grid->setSaveFloatAsHalf(e.descriptor.saveFloatAsHalf());
+        readGrid(grid, e.descriptor, in_);
+        if (grid->getName() != name)
+          throw Error(ErrorKind::Input, corrupt(path_, "grid '" + name + "' is named '" +
+                                                           grid->getName() + "' inside"));
+        e.grid = grid;
+      }
+      return e.grid;
+    }
+    return nullptr;
+  }
+
+ private:
+  struct Entry {
+    std::string name;
+    openvdb::io::GridDescriptor descriptor;
+    openvdb::GridBase::Ptr grid;  // null until read
+  };
+
+  // Every grid's descriptor, seeking past its grid; false where a grid must be read in order.
+  bool readDescriptors(int64_t size) {
+    // Tags the stream as Stream does: later reads ask it for the versions and compression.
+    metadata_ = std::make_shared<openvdb::io::StreamMetadata>();
+    openvdb::io::setStreamMetadataPtr(in_, metadata_, /*transfer=*/false);
+    openvdb::io::setVersion(in_, libraryVersion(), fileVersion());
+    openvdb::io::setDataCompression(in_, compression());
+    openvdb::MetaMap().readMeta(in_);
+    const int32_t count = readGridCount(in_);
+    for (int32_t i = 0; i < count; ++i) {
+      openvdb::io::GridDescriptor descriptor;
+      descriptor.read(in_);
+      // The grid right after its descriptor, each ending within the file past its start: a
+      // seek never goes back, nor past the end.
+      const int64_t at = int64_t(in_.tellg());
+      if (descriptor.isInstance() || descriptor.getGridPos() != at ||
+          !(descriptor.getEndPos() > at && descriptor.getEndPos() <= size))
+        return entries_.clear(), false;
+      entries_.push_back({descriptor.gridName(), descriptor, {}});
+      descriptor.seekToEnd(in_);
+    }
+    return true;
+  }
+
+  std::istream& in_;
+  const std::string& path_;
+  openvdb::io::StreamMetadata::Ptr metadata_;
+  std::unique_ptr<openvdb::io::Stream> stream_;  // the grids read whole, when they must be
+  std::vector<Entry> entries_;
+};
+
 // What the child does: the old importVdb, with its output sent as records.
 void readGridInChild(const std::string& path, const std::optional<std::string>& gridName,
                      uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
@@ -361,19 +488,10 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
     // A read past the end (a file cut short) throws at once: OpenVDB took a
     // failed read's garbage as a size (an 87 KB cut took 18 s and 9 GB).
     in.exceptions(std::ios::failbit | std::ios::badbit);
-    openvdb::io::Stream stream(in, /*delayLoad=*/false);
-    // By name, as OpenVDB's File lists them (the first of a name first).
-    std::vector<openvdb::GridBase::Ptr> grids;
-    for (const openvdb::GridBase::Ptr& g : *stream.getGrids())
-      if (g) grids.push_back(g);
-    std::stable_sort(grids.begin(), grids.end(),
-                     [](const auto& a, const auto& b) { return a->getName() < b->getName(); });
-    std::vector<std::string> names;
-    for (const openvdb::GridBase::Ptr& g : grids) names.push_back(g->getName());
-    const auto named = [&](const std::string& name) {
-      for (const openvdb::GridBase::Ptr& g : grids)
-        if (g->getName() == name) return g;
-      return openvdb::GridBase::Ptr();
+    GridIndex index(in, path);
+    const std::vector<std::string> names = index.names();
+    const auto has = [&](const std::string& name) {
+      return std::find(names.begin(), names.end(), name) != names.end();
     };
     // OpenVDB keeps grids of one name (File::readGrid took the first):
     // which was meant is not known.
@@ -386,7 +504,7 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
     std::optional<std::string> maskName = gridName;
     if (gridName) {
       refuseTwice(*gridName);
-      if (!named(*gridName))
+      if (!has(*gridName))
         throw Error(ErrorKind::Input, path + ": no grid named '" + *gridName + "'");
     } else {
       if (names.empty()) throw Error(ErrorKind::Input, path + ": the file holds no grids");
@@ -419,10 +537,10 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
                                             "' but is not it (--colour-grid '" + name +
                                             "' takes it as the colour grid, --grid as the voxels)");
     }
-    grid = named(*maskName);
-    if (colourGrid && *maskName != *colourGrid && named(*colourGrid)) {
+    grid = index.grid(*maskName);
+    if (colourGrid && *maskName != *colourGrid && has(*colourGrid)) {
       refuseTwice(*colourGrid);
-      colour = named(*colourGrid);
+      colour = index.grid(*colourGrid);
     }
   } catch (const openvdb::Exception& e) {
     throw Error(ErrorKind::Input, corrupt(path, std::string("OpenVDB: ") + e.what()));
@@ -447,6 +565,10 @@ void readGridInChild(const std::string& path, const std::optional<std::string>& 
         throw Error(ErrorKind::Input,
                     where + ": the transform is not an axis-aligned uniform scale and translation");
 
+  // The voxels' expansion has its own budget, from their count.
+  limitCpuSeconds(cpuSecondsUsed() + cpuFloorSeconds() +
+                  grid->activeVoxelCount() / kVoxelsPerCpuSecond);
+  crashPoint("vdb-voxels");
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty()) throw Error(ErrorKind::Input, where + ": the grid has no active voxels");
   std::optional<ColourLookup> colours;
@@ -559,13 +681,18 @@ uint64_t mappedBytes() {
 
 [[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName,
                             uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
-                            int fd) {
+                            uint64_t cpuSeconds, int fd) {
   // One thread: a forked child has none of the parent's worker threads.
   tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
   // A corrupt size fails an allocation here instead of growing past the limit.
   const rlim_t limit = rlim_t(mappedBytes() + memoryLimit);
   const struct rlimit addressSpace { limit, limit };
   ::setrlimit(RLIMIT_AS, &addressSpace);
+  // A loop ends at SIGXCPU (not ignored, whatever the parent does), without a core file.
+  ::signal(SIGXCPU, SIG_DFL);
+  const struct rlimit noCore { 0, 0 };
+  ::setrlimit(RLIMIT_CORE, &noCore);
+  limitCpuSeconds(cpuSeconds);
   PipeWriter out(fd);
   int kind = 0;
   std::string message;
@@ -590,7 +717,10 @@ uint64_t mappedBytes() {
   ::_exit(0);
 }
 
-std::string describeEnd(int status) {
+std::string describeEnd(int status, uint64_t cpuSeconds) {
+  if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXCPU)
+    return "the reader ran past its CPU time limit of " + std::to_string(cpuSeconds) +
+           " s to read it (more for its voxels): a loop in a corrupt file";
   if (WIFSIGNALED(status)) {
     const int signal = WTERMSIG(status);
     const char* name = sigabbrev_np(signal);
@@ -647,6 +777,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
     ::close(fd);
     if (statted != 0) throwIoError(path, "cannot stat", err);
   }
+  const uint64_t cpuSeconds = readCpuSeconds(uint64_t(before.st_size), memoryLimit);
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0)
     throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
@@ -658,7 +789,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   }
   if (child == 0) {
     ::close(fds[0]);
-    childMain(path, gridName, memoryLimit, colourGrid, fds[1]);
+    childMain(path, gridName, memoryLimit, colourGrid, cpuSeconds, fds[1]);
   }
   ::close(fds[1]);
 
@@ -737,7 +868,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   const bool exitedWell = WIFEXITED(status) && WEXITSTATUS(status) == 0;
   if (!done || !exitedWell || !fault.empty())
     throw Error(ErrorKind::Input,
-                corrupt(path, !exitedWell ? describeEnd(status)
+                corrupt(path, !exitedWell ? describeEnd(status, cpuSeconds)
                                           : "the reader's output broke off: " + fault));
   if (coloured) {
     out.colourGridName = validUtf8(out.colourGridName);

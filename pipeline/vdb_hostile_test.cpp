@@ -3,6 +3,7 @@
 // OpenVDB's own API and must give a clear error naming the file and the grid,
 // or the documented result, never a crash or a silently wrong import.
 #include <gtest/gtest.h>
+#include <openvdb/io/Stream.h>
 #include <openvdb/openvdb.h>
 
 #include <bit>
@@ -229,6 +230,36 @@ TEST(VdbHostile, AHugeSparseBoxCostsItsVoxelsNotItsBox) {
 
   writeFile(path, {mask({low, high.offsetBy(1, 0, 0)}), c});
   expectRefused(path, "grid 'svodag': active voxels span " + std::to_string(side + 1));
+}
+
+// A large grid beside the ones taken is skipped, not read: 16 Mi random
+// floats (64 MB) beside a coloured mask of 4 voxels import under a limit of
+// 16 MiB (the whole file was read, and the reader failed past the limit). A
+// file without grid offsets (io::Stream's) is read in order, alike.
+TEST(VdbHostile, AGridNotTakenIsSkippedNotRead) {
+  const testing::ScratchDir dir("svodag-vdb-hostile");
+  auto big = openvdb::FloatGrid::create(0.0f);
+  big->setName("big");
+  std::mt19937 random(7);
+  auto access = big->getAccessor();
+  for (int x = 0; x < 256; ++x)
+    for (int y = 0; y < 256; ++y)
+      for (int z = 0; z < 256; ++z) access.setValue({x, y, z}, float(random()));
+  const std::string path = dir.file("big.vdb");
+  writeFile(path, {big, mask(), colour()});
+  const ImportedVolume v = importVdb(path, "svodag", uint64_t{16} << 20);
+  EXPECT_EQ(v.voxels.voxelCount(), kMaskVoxels.size());
+  EXPECT_EQ(colourAt(v, {5, 6, 7}),
+            (std::array<uint16_t, 3>{linear16(0.5f), linear16(0.25f), linear16(1.0f)}));
+  // Without offsets: every grid is read, the small ones give the same import.
+  const std::string streamed = dir.file("streamed.vdb");
+  {
+    std::ofstream out(streamed, std::ios::binary);
+    openvdb::io::Stream(out).write(openvdb::GridPtrVec{mask(), colour()});
+  }
+  const ImportedVolume w = importVdb(streamed, std::nullopt, kMemory);
+  EXPECT_EQ(w.voxels.bricks, v.voxels.bricks);
+  EXPECT_EQ(w.colours, v.colours);
 }
 
 // svodag's metadata in a file not svodag wrote: a depth too small for the
