@@ -416,6 +416,27 @@ TEST(MtlAttack, AMapThatIsAFifoIsRefusedNotWaitedFor) {
             mtl + ":2: texture " + fifo + ": not a regular file (a FIFO)");
 }
 
+TEST(MtlAttack, AMapRangeOtherThanTheIdentityIsRefusedNotIgnored) {
+  // -mm base gain maps each texel t to base + gain * t: ignored, every colour was wrong.
+  writeFile("mm.png", "not read by this test");
+  const auto objWith = [&](const std::string& name, const std::string& option) {
+    writeFile(name + ".mtl", "newmtl m\nmap_Kd " + option + " " + tempPrefix() + "mm.png\n");
+    return writeFile(name + ".obj", "mtllib " + tempPrefix() + name +
+                                        ".mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl "
+                                        "m\nf 1/1 2/1 3/1\n");
+  };
+  for (const std::string option : {"-mm 0.2 1", "-mm 0 0.5", "-mm -0.1 1"})
+    EXPECT_EQ(streamError(objWith("mm", option), withColour()),
+              tempPath("mm.mtl") + ":2: map_Kd option " + option +
+                  " (a range other than 0 1 changes the colours) is not supported");
+  EXPECT_EQ(streamError(objWith("mmx", "-mm 0 x"), withColour()),
+            tempPath("mmx.mtl") + ":2: map_Kd option -mm: 'x' is not a number");
+  auto stream = openTriangleStream(objWith("identity", "-mm 0 1.0"), withColour());
+  std::vector<Triangle> part;
+  EXPECT_EQ(stream->next(part, 4), 1u);
+  ASSERT_EQ(stream->textures().size(), 1u);
+}
+
 TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
   // A million map_Kd lines of one image must not read it a million times.
   const std::string image = writeFile("one.png", "not read by this test");
@@ -671,6 +692,36 @@ TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
   ASSERT_EQ(stream->next(part, 4), 1u);
   EXPECT_EQ(part[0].v[1], (Point3{1, 0, 0}));
   EXPECT_EQ(stream->filesRead(), std::vector<std::string>{tempPath("one.bin")});
+}
+
+TEST(GltfAttack, ThousandsOfDistinctBufferFilesAreBoundedByName) {
+  // 513 .bin files, one buffer each: each stays mapped with a descriptor while the glTF is
+  // read, and a thousand ran out of descriptors (an I/O error under `ulimit -n 1024`). 512 are
+  // read.
+  const auto gltfOfFiles = [&](const std::string& name, int files) {
+    std::string buffers;
+    for (int i = 0; i < files; ++i) {
+      writeFile("b" + std::to_string(i) + ".bin", kTriangle);
+      buffers += std::string(i ? "," : "") + R"({"byteLength":36,"uri":")" + tempPrefix() + "b" +
+                 std::to_string(i) + R"(.bin"})";
+    }
+    return writeFile(name, R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],)"
+                           R"("nodes":[{"mesh":0}],)"
+                           R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                           R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,)"
+                           R"("type":"VEC3"}],"bufferViews":[{"buffer":)" +
+                               std::to_string(files - 1) +
+                               R"(,"byteOffset":0,"byteLength":36}],"buffers":[)" + buffers + "]}");
+  };
+  const std::string most = gltfOfFiles("most-files.gltf", 512);
+  auto stream = openTriangleStream(most);
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->filesRead().size(), 512u);
+  const std::string path = gltfOfFiles("too-many-files.gltf", 513);
+  EXPECT_EQ(streamError(path), path + ": buffer 512: side file " + tempPath("b512.bin") +
+                                   ": more than 512 distinct buffer files (each is a mapping "
+                                   "and a descriptor held while the glTF is read)");
 }
 
 TEST(GltfAttack, SparseIndicesThatDoNotIncreaseAreRefused) {

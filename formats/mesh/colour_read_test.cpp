@@ -166,6 +166,25 @@ TEST(ColourRead, PlyColourFaultsNameTheFileAndThePlace) {
                      "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
                      "0 0 0 1 1 1\n1 0 0 1 nan 1\n1 1 0 1 1 1\n0 1 0 1 1 1\n");
   EXPECT_EQ(streamError(withColour(), nan), nan + ": vertex 1: colour 'green' is NaN or infinite");
+  // Float colours are fractions: 0..255 written as floats (or a negative) was clamped, white.
+  const std::string wide = writeFile(
+      "wide.ply", std::string(kPlyHead) +
+                      "property float red\nproperty float green\nproperty double blue\n"
+                      "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
+                      "0 0 0 1 1 1\n1 0 0 0 0 0\n1 1 0 0.5 0.5 128\n0 1 0 1 1 1\n");
+  EXPECT_EQ(streamError(withColour(), wide),
+            wide +
+                ": vertex 2: colour 'blue' is 128, outside [0, 1] (a float colour is a "
+                "fraction; 8- or 16-bit codes are uchar or ushort)");
+  const std::string negative = writeFile(
+      "negative.ply", std::string(kPlyHead) +
+                          "property float red\nproperty float green\nproperty float blue\n"
+                          "element face 0\nproperty list uchar int vertex_indices\nend_header\n"
+                          "0 0 0 -0.25 1 1\n1 0 0 0 0 0\n1 1 0 0 0 0\n0 1 0 1 1 1\n");
+  EXPECT_EQ(streamError(withColour(), negative),
+            negative +
+                ": vertex 0: colour 'red' is -0.25, outside [0, 1] (a float colour is a "
+                "fraction; 8- or 16-bit codes are uchar or ushort)");
 }
 
 TEST(ColourRead, ObjFlatColoursTexturesAndWrapModes) {

@@ -489,6 +489,10 @@ class GltfTriangleStream final : public TriangleStream {
   // Triangles between two looks at the mappings: their pages are handed back when the buffers
   // together are larger than the budget, and the files are checked for a change.
   static constexpr uint64_t kReleaseEvery = uint64_t{1} << 18;
+  // Distinct .bin files a glTF may name: each stays mapped, with a descriptor, while it is read
+  // (a thousand ran out of descriptors under the usual `ulimit -n` of 1024, and more of
+  // FileMapping's 16 384 slots: an I/O error). Half the usual descriptors leaves the rest.
+  static constexpr size_t kMaxBufferFiles = 512;
 
   void load(const MeshSource& source) {
     const bool binary =
@@ -725,6 +729,11 @@ class GltfTriangleStream final : public TriangleStream {
     // FileMapping's slots, which thousands of buffers of one .bin would use up.
     auto mapped = mappingOf_.find(file);
     if (mapped == mappingOf_.end()) {
+      if (sideMappings_.size() == kMaxBufferFiles)
+        throwInputError(at + ": side file " + file + ": more than " +
+                        std::to_string(kMaxBufferFiles) +
+                        " distinct buffer files (each is a mapping and a descriptor held while "
+                        "the glTF is read)");
       const int fd = openSideFile(file, under_, at);
       struct stat info {};
       ::fstat(fd, &info);

@@ -96,15 +96,29 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
       const int arity = optionArity(option);
       if (arity < 0)
         throwInputError(where + ": map_Kd option " + std::string(option) + " is not known");
+      std::string values;  // as written, for -mm's message
+      double numbers[2] = {0, 0};
       for (int k = 0; k < arity; ++k) {
         const std::string_view value = text::nextWord(p, end);
         if (value.empty())
           throwInputError(where + ": map_Kd option " + std::string(option) + " lacks its value");
+        values += " " + std::string(value);
+        if (option == "-mm") {
+          const char* at = value.data();
+          if (!text::parseDouble(at, value.data() + value.size(), numbers[k]) ||
+              at != value.data() + value.size())
+            throwInputError(where + ": map_Kd option -mm: '" + std::string(value) +
+                            "' is not a number");
+        }
         if (option == "-clamp") {
           if (value != "on" && value != "off") throwInputError(where + ": -clamp takes on or off");
           texture.wrapU = texture.wrapV = value == "on" ? WrapMode::Clamp : WrapMode::Repeat;
         }
       }
+      // -mm base gain maps each texel t to base + gain * t: only the identity leaves the colours.
+      if (option == "-mm" && !(numbers[0] == 0 && numbers[1] == 1))
+        throwInputError(where + ": map_Kd option -mm" + values +
+                        " (a range other than 0 1 changes the colours) is not supported");
     }
     // The file name is the rest of the line: names may hold spaces.
     std::string name(text::skipBlanks(p, end), end);

@@ -7,6 +7,7 @@
 #include <bit>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <string_view>
@@ -164,8 +165,11 @@ bool parseCount(std::string_view word, uint64_t& count) {
 
 class PlyParser final : public IndexedMeshParser {
  public:
-  explicit PlyParser(const MeshSource& source)
-      : IndexedMeshParser(Indexing::FromZero), path_(source.path), file_(source) {
+  PlyParser(const MeshSource& source, bool colour)
+      : IndexedMeshParser(Indexing::FromZero),
+        path_(source.path),
+        file_(source),
+        colourRead_(colour) {
     readHeader();
     findVerticesAndFaces();
     p_ = body_;
@@ -445,6 +449,20 @@ class PlyParser final : public IndexedMeshParser {
       if (colour.present() && !std::isfinite(colour.raw[c]))
         throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": colour '" +
                         e.properties[size_t(colour.property[c])].name + "' is NaN or infinite");
+    // A float past [0, 1] is no fraction (0..255 written as floats): it would be clamped, white.
+    // Only where colour is read: --no-colour reads the shape.
+    for (int c = 0; c < 3 && colourRead_; ++c) {
+      const PlyProperty& p = e.properties[size_t(std::max(colour.property[c], 0))];
+      if (colour.present() && (p.type == PlyType::Float32 || p.type == PlyType::Float64) &&
+          !(colour.raw[c] >= 0 && colour.raw[c] <= 1)) {
+        char value[32];
+        std::snprintf(value, sizeof value, "%.9g", colour.raw[c]);
+        throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": colour '" +
+                        p.name + "' is " + value +
+                        ", outside [0, 1] (a float colour is a fraction; 8- or 16-bit codes are "
+                        "uchar or ushort)");
+      }
+    }
   }
 
   // Loads colour values of the property `k` just read at `at`.
@@ -713,6 +731,7 @@ class PlyParser final : public IndexedMeshParser {
 
   std::string path_;
   MappedFile file_;
+  bool colourRead_ = false;  // ReadOptions::colour: only then is a colour's range checked
   PlyEncoding encoding_ = PlyEncoding::Ascii;
   bool swap_ = false;
   std::vector<PlyElement> elements_;
@@ -735,11 +754,12 @@ class PlyParser final : public IndexedMeshParser {
 
 std::unique_ptr<TriangleStream> openPlyStream(const MeshSource& source,
                                               const ReadOptions& options) {
-  return makeIndexedTriangleStream(source.path, std::make_unique<PlyParser>(source), options);
+  return makeIndexedTriangleStream(source.path, std::make_unique<PlyParser>(source, options.colour),
+                                   options);
 }
 
 TriangleMesh readPly(const std::string& path, std::vector<std::string>* warnings) {
-  PlyParser parser(MeshSource{path, std::nullopt});
+  PlyParser parser(MeshSource{path, std::nullopt}, /*colour=*/false);
   return collectIndexedMesh(parser, path, warnings);
 }
 
