@@ -36,6 +36,12 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
                 "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
                     " texels and " + std::to_string(channels) +
                     " channels is not a texture this reader takes");
+  // Two channels are a grey and its alpha (a PNG's Y, A); others (an EXR's R, G) are no colour
+  // this reader can tell: read as grey they were silently the red alone.
+  if (channels == 2 && spec.alpha_channel != 1)
+    return fail(error, errorSize,
+                "its 2 channels (" + spec.channelnames[0] + ", " + spec.channelnames[1] +
+                    ") are not a grey and its alpha: which colour they are is not known");
   const size_t texels = size_t(spec.width) * size_t(spec.height);
   if (svodag::textureBytes(spec.width, spec.height) > maxBytes) {
     fail(error, errorSize,
@@ -45,15 +51,20 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
              " MiB with its pyramid");
     return 2;
   }
-  std::vector<float> all(texels * size_t(channels));
-  if (!in->read_image(0, 0, 0, channels, OIIO::TypeDesc::FLOAT, all.data()))
-    return fail(error, errorSize, in->geterror());
   float* rgb = static_cast<float*>(std::malloc(texels * 3 * sizeof(float)));
   if (!rgb) return fail(error, errorSize, "out of memory for the texels");
+  // Only the channels used, straight into the texels (R, G, B; or the grey into each texel's
+  // first): every channel read (a layered EXR, a TIFF of 64) took 4 bytes a channel a texel
+  // more than the texture is charged (a 2048 x 2048 TIFF of 64 channels: 1 GB).
+  const int used = channels >= 3 ? 3 : 1;
+  if (!in->read_image(0, 0, 0, used, OIIO::TypeDesc::FLOAT, rgb, 3 * sizeof(float))) {
+    std::free(rgb);
+    return fail(error, errorSize, in->geterror());
+  }
   // Grey (and grey with alpha) is the same value in R, G and B; alpha is not used.
   for (size_t t = 0; t < texels; ++t)
     for (size_t k = 0; k < 3; ++k) {
-      const float value = all[t * size_t(channels) + (channels >= 3 ? k : 0)];
+      const float value = rgb[t * 3 + (channels >= 3 ? k : 0)];
       if (!std::isfinite(value)) {  // std::clamp would pass a NaN on as the colour
         std::free(rgb);
         return fail(error, errorSize,

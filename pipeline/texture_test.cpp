@@ -11,8 +11,24 @@
 
 #include "core/error.h"
 #include "pipeline/texture.h"
+#include "tests/support/scratch_dir.h"
 
 namespace svodag {
+
+namespace {
+
+// The Error(Input) of reading `path` as the texture of "m.mtl:4", or "no error".
+std::string inputError(const std::string& path) {
+  try {
+    readTextures({TextureRef{path, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    return e.what();
+  }
+  return "no error";
+}
+
+}  // namespace
 
 TEST(TextureAttack, ANaNOrInfiniteTexelIsAnErrorNamingIt) {
   const std::string dir =
@@ -27,16 +43,34 @@ TEST(TextureAttack, ANaNOrInfiniteTexelIsAnErrorNamingIt) {
     auto out = OIIO::ImageOutput::create(exr);
     ASSERT_TRUE(out && out->open(exr, OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::FLOAT)) &&
                 out->write_image(OIIO::TypeDesc::FLOAT, texels) && out->close());
-    try {
-      readTextures({TextureRef{exr, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
-      ADD_FAILURE() << "no error";
-    } catch (const Error& e) {
-      EXPECT_EQ(e.kind(), ErrorKind::Input);
-      EXPECT_EQ(std::string(e.what()),
-                "m.mtl:4: texture " + exr + ": texel (0, 1) is NaN or infinite");
-    }
+    EXPECT_EQ(inputError(exr), "m.mtl:4: texture " + exr + ": texel (0, 1) is NaN or infinite");
   }
   std::filesystem::remove_all(dir);
+}
+
+// Two channels are a grey and its alpha; an EXR of R and G is refused (it
+// was read as grey: the red alone).
+TEST(TextureAttack, TwoChannelsAreGreyAndAlphaOrRefused) {
+  const testing::ScratchDir dir("svodag-tex2");
+  const std::string exr = dir.file("t.exr");
+  const float texels[2 * 2 * 2] = {0.25f, 1, 0.25f, 1, 0.25f, 1, 0.25f, 1};
+  auto write = [&](const std::vector<std::string>& names, int alpha) {
+    OIIO::ImageSpec spec(2, 2, 2, OIIO::TypeDesc::FLOAT);
+    spec.channelnames = names;
+    spec.alpha_channel = alpha;
+    auto out = OIIO::ImageOutput::create(exr);
+    ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, texels) &&
+                out->close());
+  };
+  write({"R", "G"}, -1);
+  EXPECT_EQ(inputError(exr), "m.mtl:4: texture " + exr +
+                                 ": its 2 channels (R, G) are not a grey and its alpha: which "
+                                 "colour they are is not known");
+  write({"Y", "A"}, 1);
+  const std::vector<Texture> grey =
+      readTextures({TextureRef{exr, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+  ASSERT_EQ(grey.size(), 1u);
+  EXPECT_EQ(grey[0].sample(0.5, 0.5, 0), (LinearRgb{0.25f, 0.25f, 0.25f}));
 }
 
 // A few bytes of PNG can declare a huge picture: textures are held to the
