@@ -205,7 +205,7 @@ constexpr uint32_t kLongestText = 1 << 16;
 // plus 1 s per 4 MiB of file and per 16 MiB of the memory it may fill
 // (decompressed); expanding the grid, the floor again plus 1 s per Mi active
 // voxels: each 10 times and more what it takes (a 258 MB grid is read in
-// 0.6 s, 64 Mi voxels imported in 6.8 s).
+// 0.7 s, 64 Mi voxels imported in 6.8 s).
 constexpr uint64_t kDefaultCpuFloorSeconds = 60;
 constexpr uint64_t kFileBytesPerCpuSecond = uint64_t{4} << 20;
 constexpr uint64_t kMemoryBytesPerCpuSecond = uint64_t{16} << 20;
@@ -389,7 +389,7 @@ class ColourLookup {
 };
 
 // A file's grids by name, read only when asked for. OpenVDB's Stream reads
-// every grid (a 256 MB grid beside a mask of 8 voxels took 284 MB, and
+// every grid (a 258 MB grid beside a mask of 8 voxels took 284 MB, and
 // failed under --memory 128M); a file io::File wrote holds each grid's
 // offsets in its descriptor, so the grids not taken are skipped by seeking.
 // A file without offsets (io::Stream's) or with instances (grids sharing a
