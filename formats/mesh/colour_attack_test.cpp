@@ -268,6 +268,26 @@ TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
                    R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
   EXPECT_EQ(e, tempPath("nan-colour.gltf") +
                    ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+  // Floats past [0, 1] (0..255 written as floats, a negative) were clamped: refused.
+  const auto outside = [&](const std::string& name, std::initializer_list<float> rgb) {
+    return error(
+        name,
+        gltfOf(kTriangle + floats(rgb),
+               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
+               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+               R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
+               R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+               R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+  };
+  EXPECT_EQ(outside("wide-colour.gltf", {1, 0, 0, 0, 128, 0, 0, 0, 1}),
+            tempPath("wide-colour.gltf") +
+                ": mesh 0 primitive 0: vertex 1: COLOR_0 is 128, "
+                "outside [0, 1]");
+  EXPECT_EQ(outside("negative-colour.gltf", {-0.5f, 0, 0, 0, 1, 0, 0, 0, 1}),
+            tempPath("negative-colour.gltf") +
+                ": mesh 0 primitive 0: vertex 0: COLOR_0 is "
+                "-0.5, outside [0, 1]");
 }
 
 TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {

@@ -21,6 +21,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -493,6 +494,8 @@ class GltfTriangleStream final : public TriangleStream {
   // (a thousand ran out of descriptors under the usual `ulimit -n` of 1024, and more of
   // FileMapping's 16 384 slots: an I/O error). Half the usual descriptors leaves the rest.
   static constexpr size_t kMaxBufferFiles = 512;
+  // What a float COLOR_0 may pass 1 by (an exporter's rounding) before it is refused.
+  static constexpr double kColourSlack = 1e-6;
 
   void load(const MeshSource& source) {
     const bool binary =
@@ -1075,6 +1078,13 @@ class GltfTriangleStream final : public TriangleStream {
         if (!std::isfinite(value))  // std::clamp would pass a NaN on as the colour
           throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
                           ": COLOR_0 is NaN or infinite");
+        // The spec's range; past it (0..255 written as floats) the clamp was silently wrong.
+        if (!(value >= 0 && value <= 1 + kColourSlack)) {
+          char text[32];
+          std::snprintf(text, sizeof text, "%.9g", value);
+          throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) + ": COLOR_0 is " +
+                          text + ", outside [0, 1]");
+        }
         s.corner[size_t(k)][size_t(c)] = d.factor[size_t(c)] * float(std::clamp(value, 0.0, 1.0));
       }
       if (d.texture >= 0) {
