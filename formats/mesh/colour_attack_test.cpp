@@ -255,21 +255,8 @@ TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
 }
 
 TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
-  const std::string colours =
-      kTriangle + floats({1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1});  // vertex 1's green is NaN
-  const std::string e =
-      error("nan-colour.gltf",
-            gltfOf(colours,
-                   R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
-                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
-                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
-  EXPECT_EQ(e, tempPath("nan-colour.gltf") +
-                   ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
-  // Floats past [0, 1] (0..255 written as floats, a negative) were clamped: refused.
-  const auto outside = [&](const std::string& name, std::initializer_list<float> rgb) {
+  // The error of a triangle whose COLOR_0 is `rgb`.
+  const auto colouredBy = [&](const std::string& name, std::initializer_list<float> rgb) {
     return error(
         name,
         gltfOf(kTriangle + floats(rgb),
@@ -280,14 +267,17 @@ TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
                R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
                R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
   };
-  EXPECT_EQ(outside("wide-colour.gltf", {1, 0, 0, 0, 128, 0, 0, 0, 1}),
+  // Vertex 1's green is NaN.
+  EXPECT_EQ(
+      colouredBy("nan-colour.gltf", {1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1}),
+      tempPath("nan-colour.gltf") + ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+  // Floats past [0, 1] (0..255 written as floats, a negative) were clamped: refused.
+  EXPECT_EQ(colouredBy("wide-colour.gltf", {1, 0, 0, 0, 128, 0, 0, 0, 1}),
             tempPath("wide-colour.gltf") +
-                ": mesh 0 primitive 0: vertex 1: COLOR_0 is 128, "
-                "outside [0, 1]");
-  EXPECT_EQ(outside("negative-colour.gltf", {-0.5f, 0, 0, 0, 1, 0, 0, 0, 1}),
+                ": mesh 0 primitive 0: vertex 1: COLOR_0 is 128, outside [0, 1]");
+  EXPECT_EQ(colouredBy("negative-colour.gltf", {-0.5f, 0, 0, 0, 1, 0, 0, 0, 1}),
             tempPath("negative-colour.gltf") +
-                ": mesh 0 primitive 0: vertex 0: COLOR_0 is "
-                "-0.5, outside [0, 1]");
+                ": mesh 0 primitive 0: vertex 0: COLOR_0 is -0.5, outside [0, 1]");
 }
 
 TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
