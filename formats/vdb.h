@@ -78,7 +78,9 @@ struct ImportedVolume {
 // becomes voxel (0, 0, 0).
 // The child may take `memoryLimit` bytes beyond what the process has mapped
 // (its address space is limited to that), and a grid whose voxels would take
-// more is refused.
+// more is refused. Its CPU time is limited too (a loop in a corrupt file:
+// docs/robustness.md gives the budget; SVODAG_VDB_CPU_SECONDS sets its floor).
+// Only the grids it takes are read where the file holds grid offsets.
 // A grid named `colourGrid` (other than the mask's) gives the voxels'
 // colours: a Vec3SGrid or Vec3DGrid of linear-light values whose linear
 // transform places the corners of the mask's voxels within 1/1000 of a voxel
