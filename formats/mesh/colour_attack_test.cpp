@@ -255,19 +255,29 @@ TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
 }
 
 TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
-  const std::string colours =
-      kTriangle + floats({1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1});  // vertex 1's green is NaN
-  const std::string e =
-      error("nan-colour.gltf",
-            gltfOf(colours,
-                   R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
-                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
-                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
-  EXPECT_EQ(e, tempPath("nan-colour.gltf") +
-                   ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+  // The error of a triangle whose COLOR_0 is `rgb`.
+  const auto colouredBy = [&](const std::string& name, std::initializer_list<float> rgb) {
+    return error(
+        name,
+        gltfOf(kTriangle + floats(rgb),
+               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
+               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
+               R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
+               R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
+               R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+  };
+  // Vertex 1's green is NaN.
+  EXPECT_EQ(
+      colouredBy("nan-colour.gltf", {1, 0, 0, 0, std::nanf(""), 0, 0, 0, 1}),
+      tempPath("nan-colour.gltf") + ": mesh 0 primitive 0: vertex 1: COLOR_0 is NaN or infinite");
+  // Floats past [0, 1] (0..255 written as floats, a negative) were clamped: refused.
+  EXPECT_EQ(colouredBy("wide-colour.gltf", {1, 0, 0, 0, 128, 0, 0, 0, 1}),
+            tempPath("wide-colour.gltf") +
+                ": mesh 0 primitive 0: vertex 1: COLOR_0 is 128, outside [0, 1]");
+  EXPECT_EQ(colouredBy("negative-colour.gltf", {-0.5f, 0, 0, 0, 1, 0, 0, 0, 1}),
+            tempPath("negative-colour.gltf") +
+                ": mesh 0 primitive 0: vertex 0: COLOR_0 is -0.5, outside [0, 1]");
 }
 
 TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
@@ -414,6 +424,27 @@ TEST(MtlAttack, AMapThatIsAFifoIsRefusedNotWaitedFor) {
                                                     "0\nusemtl m\nf 1/1 2/1 3/1\n");
   EXPECT_EQ(streamError(obj, withColour()),
             mtl + ":2: texture " + fifo + ": not a regular file (a FIFO)");
+}
+
+TEST(MtlAttack, AMapRangeOtherThanTheIdentityIsRefusedNotIgnored) {
+  // -mm base gain maps each texel t to base + gain * t: ignored, every colour was wrong.
+  writeFile("mm.png", "not read by this test");
+  const auto objWith = [&](const std::string& name, const std::string& option) {
+    writeFile(name + ".mtl", "newmtl m\nmap_Kd " + option + " " + tempPrefix() + "mm.png\n");
+    return writeFile(name + ".obj", "mtllib " + tempPrefix() + name +
+                                        ".mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl "
+                                        "m\nf 1/1 2/1 3/1\n");
+  };
+  for (const std::string option : {"-mm 0.2 1", "-mm 0 0.5", "-mm -0.1 1"})
+    EXPECT_EQ(streamError(objWith("mm", option), withColour()),
+              tempPath("mm.mtl") + ":2: map_Kd option " + option +
+                  " (a range other than 0 1 changes the colours) is not supported");
+  EXPECT_EQ(streamError(objWith("mmx", "-mm 0 x"), withColour()),
+            tempPath("mmx.mtl") + ":2: map_Kd option -mm: 'x' is not a number");
+  auto stream = openTriangleStream(objWith("identity", "-mm 0 1.0"), withColour());
+  std::vector<Triangle> part;
+  EXPECT_EQ(stream->next(part, 4), 1u);
+  ASSERT_EQ(stream->textures().size(), 1u);
 }
 
 TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
@@ -671,6 +702,36 @@ TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
   ASSERT_EQ(stream->next(part, 4), 1u);
   EXPECT_EQ(part[0].v[1], (Point3{1, 0, 0}));
   EXPECT_EQ(stream->filesRead(), std::vector<std::string>{tempPath("one.bin")});
+}
+
+TEST(GltfAttack, ThousandsOfDistinctBufferFilesAreBoundedByName) {
+  // 513 .bin files, one buffer each: each stays mapped with a descriptor while the glTF is
+  // read, and a thousand ran out of descriptors (an I/O error under `ulimit -n 1024`). 512 are
+  // read.
+  const auto gltfOfFiles = [&](const std::string& name, int files) {
+    std::string buffers;
+    for (int i = 0; i < files; ++i) {
+      writeFile("b" + std::to_string(i) + ".bin", kTriangle);
+      buffers += std::string(i ? "," : "") + R"({"byteLength":36,"uri":")" + tempPrefix() + "b" +
+                 std::to_string(i) + R"(.bin"})";
+    }
+    return writeFile(name, R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],)"
+                           R"("nodes":[{"mesh":0}],)"
+                           R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+                           R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,)"
+                           R"("type":"VEC3"}],"bufferViews":[{"buffer":)" +
+                               std::to_string(files - 1) +
+                               R"(,"byteOffset":0,"byteLength":36}],"buffers":[)" + buffers + "]}");
+  };
+  const std::string most = gltfOfFiles("most-files.gltf", 512);
+  auto stream = openTriangleStream(most);
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->filesRead().size(), 512u);
+  const std::string path = gltfOfFiles("too-many-files.gltf", 513);
+  EXPECT_EQ(streamError(path), path + ": buffer 512: side file " + tempPath("b512.bin") +
+                                   ": more than 512 distinct buffer files (each is a mapping "
+                                   "and a descriptor held while the glTF is read)");
 }
 
 TEST(GltfAttack, SparseIndicesThatDoNotIncreaseAreRefused) {
