@@ -42,7 +42,7 @@ int main(int argc, char** argv) {
   CLI::App app{"svodag-serve: serves .svdag files over HTTP and builds new ones"};
   svodag::service::ServerConfig server;
   svodag::service::RunnerConfig runner;
-  std::string tokenFile, maxUpload = "1G", previewMemory = "2G";
+  std::string tokenFile, maxUpload = "1G", previewMemory = "2G", diskReserve;
   app.add_option("--root", server.root,
                  "the DAGs (ROOT/ID.svdag); jobs, uploads and work directories live in it too")
       ->required();
@@ -72,6 +72,9 @@ int main(int argc, char** argv) {
   app.add_option("--build-max-disk", buildMaxDisk,
                  "--max-disk of each build's work directory, e.g. 20G (default 64G; 0: no limit)");
   app.add_option("--max-upload", maxUpload, "largest mesh upload (default 1G)");
+  app.add_option("--disk-reserve", diskReserve,
+                 "free space of the root kept for the running builds, e.g. 5G: uploads and new "
+                 "builds that would take it are refused 507 (default 1G; 0: none)");
   app.add_option("--max-connections", server.maxConnections, "connections at once (default 1024)");
   app.add_option("--timeout", server.timeoutSeconds,
                  "seconds a connection may stay idle (default 30)");
@@ -123,6 +126,9 @@ int main(int argc, char** argv) {
       runner.maxDiskPerBuild =
           buildMaxDisk == "0" ? 0 : svodag::parseByteSize(buildMaxDisk, "--build-max-disk");
     server.previewMemoryBytes = svodag::parseByteSize(previewMemory, "--preview-memory");
+    if (!diskReserve.empty())
+      runner.diskReserveBytes =
+          diskReserve == "0" ? 0 : svodag::parseByteSize(diskReserve, "--disk-reserve");
     if (server.headerTimeoutSeconds < 1 ||
         server.requestTimeoutSeconds < server.headerTimeoutSeconds)
       throw svodag::Error(

@@ -51,7 +51,7 @@ components:
       required: [id, state, input, depth, mode, fill, created, url]
       properties:
         id: {type: string}
-        state: {type: string, enum: [queued, running, done, failed, cancelled]}
+        state: {type: string, enum: [queued, running, done, failed, cancelled, waiting_for_disk], description: "waiting_for_disk: the build ran out of disk (the root's file system); its finished work is kept and it is queued again by itself once the file system has room (service/README.md); DELETE cancels it"}
         input: {type: string}
         depth: {type: integer}
         mode: {type: string}
@@ -64,7 +64,7 @@ components:
         stage: {type: string, description: 'while running: scan, partition, tiles, merge, write'}
         percent: {type: number, nullable: true, description: of the stage}
         eta_s: {type: number, nullable: true, description: seconds left in the stage}
-        error: {type: string, description: "when failed, the build's message (it names the file and the place, by the name the client gave), or the limit it exceeded: 'the build exceeded the time limit of S s', 'the build exceeded its limit of N voxels at tile T (...)', 'the build exceeded its limit of N bytes in its work directory ...', 'N bytes left on the file system of DIR, the build needs about M more for ...' (service/README.md)"}
+        error: {type: string, description: "when failed or waiting_for_disk, the build's message (it names the file and the place, by the name the client gave), or the limit it exceeded: 'the build exceeded the time limit of S s', 'the build exceeded its limit of N voxels at tile T (...)', 'the build exceeded its limit of N bytes in its work directory ...', 'N bytes left on the file system of DIR, the build needs about M more for ...' (service/README.md)"}
         dag: {type: string, description: 'when done, the URL of the DAG'}
         url: {type: string}
   responses:
@@ -386,10 +386,10 @@ paths:
           description: the upload (or JSON body, 64 KiB) is too large
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '507':
-          description: the upload could not be stored
+          description: "the disk is full or short: the upload could not be stored, the job's record did not fit, or the upload (its declared length before the body is read, its bytes as they arrive, an archive's members as they unpack) or a build from --inputs would take the free space under --disk-reserve, kept for the running builds"
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '503':
-          description: --max-queued builds wait already (Retry-After); refused before the body is read
+          description: --max-queued builds wait already (refused before the body is read), or another process holds the jobs database; Retry-After
           content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}

@@ -168,6 +168,9 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
       if (bytes > limits.maxBytes)
         refuse(413, at + "the archive unpacks to more than " + std::to_string(limits.maxBytes) +
                         " bytes (--max-upload)");
+      if (bytes > limits.roomBytes)
+        refuse(507, at + "cannot store it: the server's disk keeps its free space for the running "
+                         "builds (--disk-reserve); try again later");
       for (const char* p = buffer; p < buffer + n;) {
         const ssize_t w = ::write(out.fd, p, size_t(buffer + n - p));
         if (w < 0 && errno == EINTR) continue;

@@ -17,13 +17,17 @@ enum class ArchiveFormat { Zip, Tar };
 
 struct ArchiveLimits {
   uint64_t maxBytes = 0;  // unpacked, all members together (--max-upload)
+  // What the disk may take before the running builds' reserve (--disk-reserve):
+  // members past it are refused 507.
+  uint64_t roomBytes = UINT64_MAX;
   static constexpr uint64_t kMaxMembers = 1000;
   static constexpr size_t kMaxNameBytes = 1024;
   static constexpr int kMaxDepth = 16;
 };
 
 // What went wrong, as the client is answered: 400 (a member refused, no mesh
-// or several) or 413 (past maxBytes); the message names the member.
+// or several), 413 (past maxBytes) or 507 (past roomBytes, or a full disk);
+// the message names the member.
 struct ArchiveRefusal {
   int status = 400;
   std::string message;

@@ -9,6 +9,7 @@
 #include <sys/file.h>
 #include <sys/prctl.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -36,6 +37,7 @@ JobState parseState(const std::string& s) {
   if (s == "running") return JobState::Running;
   if (s == "done") return JobState::Done;
   if (s == "failed") return JobState::Failed;
+  if (s == "waiting_for_disk") return JobState::WaitingForDisk;
   return JobState::Cancelled;
 }
 
@@ -60,11 +62,25 @@ std::string newId() {
   return text;
 }
 
+// The error of a failed SQLite call, with its cause told from the result
+// code (and, for an I/O error, the errno under it), never from its words.
+JobsDatabaseError databaseError(sqlite3* db, int rc, const std::string& why) {
+  using Cause = JobsDatabaseError::Cause;
+  const int primary = rc & 0xff;
+  const int err = sqlite3_system_errno(db);
+  const Cause cause =
+      primary == SQLITE_FULL || (primary == SQLITE_IOERR && (err == ENOSPC || err == EDQUOT))
+          ? Cause::DiskFull
+      : primary == SQLITE_BUSY || primary == SQLITE_LOCKED ? Cause::Busy
+                                                           : Cause::Other;
+  return JobsDatabaseError(cause, "jobs database: " + why);
+}
+
 class Statement {
  public:
   Statement(sqlite3* db, const char* sql) : db_(db) {
-    if (sqlite3_prepare_v2(db, sql, -1, &s_, nullptr) != SQLITE_OK)
-      throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db));
+    if (const int rc = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr); rc != SQLITE_OK)
+      throw databaseError(db, rc, sqlite3_errmsg(db));
   }
   ~Statement() { sqlite3_finalize(s_); }
   Statement& bind(int i, const std::string& v) {
@@ -75,7 +91,7 @@ class Statement {
     const int rc = sqlite3_step(s_);
     if (rc == SQLITE_ROW) return true;
     if (rc == SQLITE_DONE) return false;
-    throw Error(ErrorKind::Io, std::string("jobs database: ") + sqlite3_errmsg(db_));
+    throw databaseError(db_, rc, sqlite3_errmsg(db_));
   }
   std::string text(int i) {
     const unsigned char* t = sqlite3_column_text(s_, i);
@@ -85,8 +101,7 @@ class Statement {
 
  private:
   Statement& check(int rc) {
-    if (rc != SQLITE_OK)
-      throw Error(ErrorKind::Internal, std::string("jobs database: ") + sqlite3_errmsg(db_));
+    if (rc != SQLITE_OK) throw databaseError(db_, rc, sqlite3_errmsg(db_));
     return *this;
   }
   sqlite3* db_;
@@ -95,10 +110,10 @@ class Statement {
 
 void execute(sqlite3* db, const char* sql) {
   char* message = nullptr;
-  if (sqlite3_exec(db, sql, nullptr, nullptr, &message) != SQLITE_OK) {
+  if (const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &message); rc != SQLITE_OK) {
     const std::string why = message ? message : "?";
     sqlite3_free(message);
-    throw Error(ErrorKind::Io, "jobs database: " + why);
+    throw databaseError(db, rc, why);
   }
 }
 
@@ -176,6 +191,15 @@ std::string errorForClients(const std::string& text, const std::string& root,
 
 }  // namespace
 
+bool failedForLackOfDisk(int exitCode, const std::string& error) {
+  // The build's messages for a full disk: a write's strerror (formats/file_io.cpp's
+  // throwIoError) or the free-space check before a stage (pipeline/build_checks.cpp).
+  return exitCode == int(ErrorKind::Io) &&
+         (error.find(std::strerror(ENOSPC)) != std::string::npos ||
+          error.find(std::strerror(EDQUOT)) != std::string::npos ||
+          error.find(" bytes left on the file system of ") != std::string::npos);
+}
+
 std::string uploadOf(const BuildRequest& r) {
   return r.uploadFolder.empty() ? r.inputPath : r.uploadFolder;
 }
@@ -197,6 +221,8 @@ std::string jobStateName(JobState s) {
       return "failed";
     case JobState::Cancelled:
       return "cancelled";
+    case JobState::WaitingForDisk:
+      return "waiting_for_disk";
   }
   return "?";
 }
@@ -226,10 +252,18 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   Statement queued(db_->handle, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
   while (queued.step()) queue_.push_back(queued.text(0));
   execute(db_->handle, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  // Jobs waiting for disk go on waiting: from the free space of now, not of
+  // their failure, so a disk still as short restarts none of them.
+  Statement waiting(db_->handle,
+                    "SELECT id FROM jobs WHERE state = 'waiting_for_disk' ORDER BY seq");
+  const uint64_t freeNow = freeBytes().value_or(0);
+  while (waiting.step()) waitingForDisk_.push_back({waiting.text(0), freeNow});
+  std::vector<std::string> owners = queue_;  // of an upload or a work directory
+  for (const WaitingForDisk& w : waitingForDisk_) owners.push_back(w.id);
   // Uploads that no waiting job will read: cut short by a server that died
   // while receiving them, or left by one that died before it could delete.
   std::vector<std::string> keep;
-  for (const std::string& id : queue_)
+  for (const std::string& id : owners)
     if (auto job = loadLocked(id); job && job->request.uploaded)
       keep.push_back(uploadOf(job->request));
   for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.uploads")) {
@@ -242,7 +276,7 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   // Work directories no waiting job will resume: of jobs that ended while a
   // server died before it removed them, or of no job at all.
   for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.work")) {
-    if (std::find(queue_.begin(), queue_.end(), entry.path().filename().string()) == queue_.end()) {
+    if (std::find(owners.begin(), owners.end(), entry.path().filename().string()) == owners.end()) {
       std::error_code ignored;
       std::filesystem::remove_all(entry.path(), ignored);
     }
@@ -265,6 +299,7 @@ void JobRunner::stop() {
   stopped_.notify_all();
   for (auto& t : workers_) t.join();
   workers_.clear();
+  if (diskWatcher_.joinable()) diskWatcher_.join();
 }
 
 JobRunner::~JobRunner() {
@@ -276,16 +311,67 @@ JobRunner::~JobRunner() {
 void JobRunner::start() {
   for (int i = 0; i < std::max(1, config_.maxRunning); ++i)
     workers_.emplace_back([this] { work(); });
+  diskWatcher_ = std::thread([this] { watchDisk(); });
 }
 
 size_t JobRunner::queued() {
   std::lock_guard lock(mutex_);
-  return queue_.size();
+  return queue_.size() + waitingForDisk_.size();
+}
+
+std::optional<uint64_t> JobRunner::freeBytes() {
+  struct statvfs fs {};
+  if (::statvfs(config_.root.c_str(), &fs) != 0) return std::nullopt;  // the writes will tell
+  return uint64_t(fs.f_bavail) * fs.f_frsize;
+}
+
+uint64_t JobRunner::spareBytes() {
+  const std::optional<uint64_t> free = freeBytes();
+  if (!free) return UINT64_MAX;
+  return *free > config_.diskReserveBytes ? *free - config_.diskReserveBytes : 0;
+}
+
+std::optional<std::string> JobRunner::diskShortFor(uint64_t bytes) {
+  if (config_.diskReserveBytes == 0) return std::nullopt;  // none: the writes meet the disk
+  const std::optional<uint64_t> free = freeBytes();
+  if (!free || *free >= config_.diskReserveBytes + bytes) return std::nullopt;
+  return std::to_string(*free) + " bytes are free on the server's disk and it keeps " +
+         std::to_string(config_.diskReserveBytes) + " for the running builds (--disk-reserve)" +
+         (bytes > 0 ? ", " + std::to_string(bytes) + " more do not fit" : "") + "; try again later";
+}
+
+void JobRunner::watchDisk() {
+  std::unique_lock lock(mutex_);
+  while (!stopped_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_; })) {
+    if (waitingForDisk_.empty()) continue;
+    const std::optional<uint64_t> free = freeBytes();
+    if (!free) continue;
+    const uint64_t growth = std::max(config_.diskReserveBytes, kResumeGrowth);
+    // Oldest first, each at the head of the queue: they were started before
+    // anything queued now.
+    std::vector<std::string> resumed;
+    for (const WaitingForDisk& w : waitingForDisk_)  // not one whose worker is still ending it
+      if (*free >= w.freeAtFailure + growth && live_.count(w.id) == 0) resumed.push_back(w.id);
+    for (auto it = resumed.rbegin(); it != resumed.rend(); ++it) {
+      try {
+        Statement update(db_->handle,
+                         "UPDATE jobs SET state = 'queued', error = '' WHERE id = ? AND "
+                         "state = 'waiting_for_disk'");
+        update.bind(1, *it).step();
+      } catch (const Error&) {
+        continue;  // the database cannot be written yet: the next second
+      }
+      std::erase_if(waitingForDisk_, [&](const WaitingForDisk& w) { return w.id == *it; });
+      queue_.insert(queue_.begin(), *it);
+      wake_.notify_one();
+    }
+  }
 }
 
 std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
   std::lock_guard lock(mutex_);
-  if (queue_.size() >= size_t(std::max(0, config_.maxQueued))) return std::nullopt;
+  if (queue_.size() + waitingForDisk_.size() >= size_t(std::max(0, config_.maxQueued)))
+    return std::nullopt;
   const std::string id = newId();
   Statement insert(db_->handle,
                    "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
@@ -326,8 +412,9 @@ bool JobRunner::cancel(const std::string& id) {
   if (!job) return false;
   // Taken by a worker but not yet marked running: cancel it as running.
   const bool taken = live_.count(id) > 0;
-  if (job->state == JobState::Queued && !taken) {
+  if ((job->state == JobState::Queued || job->state == JobState::WaitingForDisk) && !taken) {
     std::erase(queue_, id);
+    std::erase_if(waitingForDisk_, [&](const WaitingForDisk& w) { return w.id == id; });
     Statement update(db_->handle, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
     removeUpload(job->request);
@@ -340,11 +427,18 @@ bool JobRunner::cancel(const std::string& id) {
   return true;
 }
 
-void JobRunner::setState(const std::string& id, JobState state, const std::string& error) {
+void JobRunner::setState(const std::string& id, JobState state, const std::string& error,
+                         uint64_t freeAtFailure) {
   std::lock_guard lock(mutex_);
   if (state == JobState::Running) {
     Statement update(db_->handle, "UPDATE jobs SET state = 'running', started = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
+    return;
+  }
+  if (state == JobState::WaitingForDisk) {  // not finished: it resumes
+    Statement update(db_->handle, "UPDATE jobs SET state = ?, error = ? WHERE id = ?");
+    update.bind(1, jobStateName(state)).bind(2, error).bind(3, id).step();
+    waitingForDisk_.push_back({id, freeAtFailure});  // as the record says, under its lock
     return;
   }
   Statement update(db_->handle, "UPDATE jobs SET state = ?, error = ?, finished = ? WHERE id = ?");
@@ -352,12 +446,26 @@ void JobRunner::setState(const std::string& id, JobState state, const std::strin
 }
 
 void JobRunner::work() {
-  for (;;) {
+  for (bool told = false;;) {
     std::string id;
     {
       std::unique_lock lock(mutex_);
       wake_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
       if (stopping_) return;
+      // The reserve is the running builds': a new one waits for it (a
+      // build that starts alone and finds the disk short waits for disk).
+      if (!live_.empty() && config_.diskReserveBytes > 0 && spareBytes() == 0) {
+        if (!told)
+          std::fprintf(stderr,
+                       "svodag-serve: job %s waits to start: the disk's free space is under the "
+                       "--disk-reserve of %llu bytes kept for the running builds\n",
+                       queue_.front().c_str(),
+                       static_cast<unsigned long long>(config_.diskReserveBytes));
+        told = true;
+        wake_.wait_for(lock, std::chrono::seconds(1));
+        continue;
+      }
+      told = false;
       id = queue_.front();
       queue_.erase(queue_.begin());
       live_[id] = Live{};
@@ -391,10 +499,30 @@ void JobRunner::finish(const std::string& id, const BuildRequest& request, JobSt
   removeUpload(request);
 }
 
-bool JobRunner::record(const std::string& id, JobState state, const std::string& error) {
+void JobRunner::waitForDisk(const std::string& id, const BuildRequest& request,
+                            const std::string& error) {
+  // Measured now, before a record that may wait for room itself.
+  const uint64_t freeAtFailure = freeBytes().value_or(0);
+  if (!record(id, JobState::WaitingForDisk,
+              errorForClients(error, config_.root, request) +
+                  " (the job waits for disk: it resumes, its finished work kept, once the "
+                  "server's disk has more room)",
+              freeAtFailure))
+    return;
+  {
+    std::lock_guard lock(mutex_);
+    // A cancel that came while the build ended found no build to stop.
+    if (!live_[id].cancelRequested) return;
+    std::erase_if(waitingForDisk_, [&](const WaitingForDisk& w) { return w.id == id; });
+  }
+  finish(id, request, JobState::Cancelled, "");
+}
+
+bool JobRunner::record(const std::string& id, JobState state, const std::string& error,
+                       uint64_t freeAtFailure) {
   for (bool told = false;;) {
     try {
-      setState(id, state, error);
+      setState(id, state, error, freeAtFailure);
       return true;
     } catch (const Error& e) {
       if (!told)
@@ -445,6 +573,7 @@ void JobRunner::run(const std::string& id) {
     }
     // A build that finished before the cancel reached it is done.
     if (cancelled && exitCode != 0) return finish(id, job->request, JobState::Cancelled, "");
+    if (failedForLackOfDisk(exitCode, error)) return waitForDisk(id, job->request, error);
     if (exitCode != 0)
       return finish(
           id, job->request, JobState::Failed,
@@ -585,8 +714,8 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
 std::map<std::string, uint64_t> JobRunner::countsByState() {
   std::lock_guard lock(mutex_);
   std::map<std::string, uint64_t> counts;
-  for (JobState s :
-       {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed, JobState::Cancelled})
+  for (JobState s : {JobState::Queued, JobState::Running, JobState::Done, JobState::Failed,
+                     JobState::Cancelled, JobState::WaitingForDisk})
     counts[jobStateName(s)] = 0;
   Statement select(db_->handle, "SELECT state, COUNT(*) FROM jobs GROUP BY state");
   while (select.step()) counts[select.text(0)] = uint64_t(select.number(1));

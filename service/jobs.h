@@ -25,10 +25,34 @@
 #include <thread>
 #include <vector>
 
+#include "core/error.h"
+
 namespace svodag::service {
 
-enum class JobState { Queued, Running, Done, Failed, Cancelled };
+// WaitingForDisk: the build failed for lack of disk; its work directory and
+// upload are kept and it is queued again once the root's file system has room.
+enum class JobState { Queued, Running, Done, Failed, Cancelled, WaitingForDisk };
 std::string jobStateName(JobState s);
+
+// A read or write of the jobs database that failed, with the cause a client
+// is answered by: a full disk (SQLITE_FULL, or an I/O error with ENOSPC or
+// EDQUOT) is 507, the database held by another connection (SQLITE_BUSY,
+// SQLITE_LOCKED) 503, anything else (read-only, corrupt) 500.
+class JobsDatabaseError : public Error {
+ public:
+  enum class Cause { DiskFull, Busy, Other };
+  JobsDatabaseError(Cause cause, const std::string& message)
+      : Error(ErrorKind::Io, message), cause_(cause) {}
+  Cause cause() const { return cause_; }
+
+ private:
+  Cause cause_;
+};
+
+// Whether a build's exit status and last error line say it ran out of disk
+// (exit 5 with ENOSPC, EDQUOT or the build's free-space refusal): such a job
+// waits for disk and resumes instead of failing.
+bool failedForLackOfDisk(int exitCode, const std::string& error);
 
 struct BuildRequest {
   std::string inputPath;  // absolute: under --inputs, or the uploaded file
@@ -86,6 +110,12 @@ struct RunnerConfig {
   // the bunny at depth 17 (58.8 G voxels) needs a work directory of about 16 GB.
   static constexpr uint64_t kDefaultBuildMaxVoxels = uint64_t{1} << 40;
   static constexpr uint64_t kDefaultBuildMaxDisk = uint64_t{64} << 30;
+  // Bytes of the root's file system kept free for the running builds
+  // (--disk-reserve): uploads and new jobs that would take the free space
+  // below it are refused 507, and a queued job waits for it while another
+  // build runs. About what a depth-14 build's work directory takes.
+  uint64_t diskReserveBytes = kDefaultDiskReserve;
+  static constexpr uint64_t kDefaultDiskReserve = uint64_t{1} << 30;
 };
 
 class JobRunner {
@@ -102,7 +132,13 @@ class JobRunner {
   void stop();
   // The new job's id; nullopt when maxQueued builds wait already.
   std::optional<std::string> submit(const BuildRequest& request);
-  size_t queued();  // builds waiting to run
+  size_t queued();  // builds waiting to run (for a worker, or for disk)
+  // Why `bytes` more would take the root's free space below the reserve, as
+  // a client is told; nullopt when they fit (or the free space is unknown,
+  // or there is no reserve).
+  std::optional<std::string> diskShortFor(uint64_t bytes);
+  // The bytes that may still be written before the reserve (unknown: max).
+  uint64_t spareBytes();
   int maxQueued() const { return config_.maxQueued; }
   std::optional<JobStatus> status(const std::string& id);
   // False when there is no such job; cancelling a finished job changes nothing.
@@ -125,10 +161,17 @@ class JobRunner {
     std::optional<double> percent, eta;
   };
   void work();
+  // Queues again, each second, the jobs waiting for disk once the root has
+  // room for them (waitingForDisk_).
+  void watchDisk();
+  std::optional<uint64_t> freeBytes();  // the root's file system, for this user
   void run(const std::string& id);
   void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
             bool& cancelled);
-  void setState(const std::string& id, JobState state, const std::string& error);
+  // WaitingForDisk also joins waitingForDisk_ with freeAtFailure, under the
+  // lock of its record.
+  void setState(const std::string& id, JobState state, const std::string& error,
+                uint64_t freeAtFailure = 0);
   // The end of a job: its work directory and upload removed, its state and
   // error (as a client may see it) recorded.
   void finish(const std::string& id, const BuildRequest& request, JobState state,
@@ -137,7 +180,11 @@ class JobRunner {
   // full disk): a job's end is recorded before its files go, and a failed
   // write killed the server. False when the runner stops first (the job
   // stays "running" and runs again at the next start).
-  bool record(const std::string& id, JobState state, const std::string& error);
+  bool record(const std::string& id, JobState state, const std::string& error,
+              uint64_t freeAtFailure = 0);
+  // A build that failed for lack of disk: recorded WaitingForDisk with its
+  // error, its work directory and upload kept, for watchDisk to queue again.
+  void waitForDisk(const std::string& id, const BuildRequest& request, const std::string& error);
   void removeWork(const std::string& id);          // ROOT/.work/ID, if there is one
   void removeUpload(const BuildRequest& request);  // its folder (or file), if it is an upload
   std::optional<JobStatus> loadLocked(const std::string& id);
@@ -150,6 +197,16 @@ class JobRunner {
   struct Database;                   // the open SQLite database (jobs.cpp)
   std::unique_ptr<Database> db_;
   std::vector<std::string> queue_;  // job ids, oldest first
+  // Jobs waiting for disk, oldest first, with the free bytes when their build
+  // failed: one is queued again once the free space has grown by the reserve
+  // (at least kResumeGrowth) past that, so a disk still short restarts no build.
+  struct WaitingForDisk {
+    std::string id;
+    uint64_t freeAtFailure = 0;
+  };
+  std::vector<WaitingForDisk> waitingForDisk_;
+  static constexpr uint64_t kResumeGrowth = uint64_t{1} << 20;
+  std::thread diskWatcher_;
   std::map<std::string, Live> live_;
   std::vector<std::thread> workers_;
   bool stopping_ = false;

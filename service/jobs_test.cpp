@@ -27,13 +27,18 @@ namespace fs = std::filesystem;
 //   ok    writes OUTPUT and exits 0;
 //   fail  says why on stderr (naming INPUT) and exits 3;
 //   hold  reports a stage, marks the folder `held` and stops itself, until
-//         the runner's SIGTERM and SIGCONT end it.
+//         the runner's SIGTERM and SIGCONT end it;
+//   nospace  makes its work directory and fails as a full disk does (exit 5);
+//   ioerror  fails with exit 5 for another reason than the disk's room.
 constexpr const char* kFakeSvodag = R"SH(#!/bin/sh
 dir=$(dirname "$0")
-input=$2 output=$4
+input=$2 output=$4 work=${12}
 case "$(cat "$dir/mode")" in
   ok) printf 'x' > "$output"; exit 0 ;;
   fail) echo "svodag: error: $input: not a mesh" >&2; exit 3 ;;
+  nospace) mkdir -p "$work/tiles"; : > "$work/tiles/0000000000000001.svdag"
+        echo "svodag: error: $work/tiles/0000000000000002.svdag: write failed at byte 0: No space left on device (the disk is full)" >&2; exit 5 ;;
+  ioerror) mkdir -p "$work"; echo "svodag: error: $input: the file changed or shrank while being read" >&2; exit 5 ;;
   hold) echo '{"event":"progress","stage":"voxelize","percent":50,"eta_s":7}' >&2
         : > "$dir/held"; kill -STOP $$; exit 0 ;;
 esac
@@ -274,12 +279,70 @@ TEST_F(JobsTest, AnUploadFolderIsKeptWhileItsJobWaitsAndGoesWhole) {
   EXPECT_FALSE(fs::exists(folder));
 }
 
+// A build that fails for lack of disk keeps its work directory and upload
+// and waits for disk, across a restart of the runner, until cancelled; one
+// that fails with the same exit status for another reason fails as before.
+TEST_F(JobsTest, ABuildShortOfDiskWaitsForItWithItsWorkKept) {
+  RunnerConfig c = config();
+  c.diskReserveBytes = uint64_t{1} << 60;  // no disk grows by that: the job stays waiting
+  const std::string folder = fs::absolute(dir + "/root/.uploads/upload-w.d").string();
+  BuildRequest upload = request();
+  upload.uploaded = true;
+  upload.uploadFolder = upload.sideFilesUnder = folder;
+  upload.inputPath = folder + "/upload.ply";
+  std::string id;
+  setMode("nospace");
+  {
+    JobRunner jobs(c);
+    fs::create_directories(folder);
+    std::ofstream(upload.inputPath) << "ply";
+    jobs.start();
+    id = *jobs.submit(upload);
+    ASSERT_TRUE(reaches(jobs, id, JobState::WaitingForDisk));
+    const std::string error = jobs.status(id)->error;
+    EXPECT_EQ(error.rfind("error: .work/" + id + "/tiles/0000000000000002.svdag: write failed", 0),
+              0u)
+        << error;
+    EXPECT_NE(error.find("the job waits for disk"), std::string::npos) << error;
+    EXPECT_EQ(jobs.status(id)->finished, 0);
+    EXPECT_EQ(jobs.queued(), 1u);  // it holds its place: its upload is on the disk
+    EXPECT_EQ(jobs.countsByState()["waiting_for_disk"], 1u);
+  }
+  JobRunner jobs(c);  // a server started again
+  EXPECT_EQ(jobs.status(id)->state, JobState::WaitingForDisk);
+  EXPECT_TRUE(fs::exists(dir + "/root/.work/" + id + "/tiles/0000000000000001.svdag"));
+  EXPECT_TRUE(fs::exists(upload.inputPath));
+  EXPECT_TRUE(jobs.cancel(id));
+  EXPECT_EQ(jobs.status(id)->state, JobState::Cancelled);
+  EXPECT_FALSE(fs::exists(dir + "/root/.work/" + id));
+  EXPECT_FALSE(fs::exists(folder));
+  EXPECT_EQ(jobs.queued(), 0u);
+
+  setMode("ioerror");
+  jobs.start();
+  const std::string other = *jobs.submit(request());
+  ASSERT_TRUE(reaches(jobs, other, JobState::Failed));
+  EXPECT_TRUE(eventually([&] { return !fs::exists(dir + "/root/.work/" + other); }));
+}
+
+TEST(JobStates, ShortOfDiskIsTheBuildsExitStatusAndItsErrno) {
+  EXPECT_TRUE(
+      failedForLackOfDisk(5, "error: x.bin: write failed at byte 4: No space left on device"));
+  EXPECT_TRUE(failedForLackOfDisk(5, "error: x.bin: flush to disk failed: Disk quota exceeded"));
+  EXPECT_TRUE(failedForLackOfDisk(
+      5, "error: 4096 bytes left on the file system of .work/1, the build needs about 9 more"));
+  EXPECT_FALSE(failedForLackOfDisk(5, "error: in.ply: not a regular file (a FIFO)"));
+  EXPECT_FALSE(failedForLackOfDisk(7, "error: No space left on device"));  // another kind
+  EXPECT_FALSE(failedForLackOfDisk(3, "error: in.obj:1: No space left on device"));
+}
+
 TEST(JobStates, Names) {
   EXPECT_EQ(jobStateName(JobState::Queued), "queued");
   EXPECT_EQ(jobStateName(JobState::Running), "running");
   EXPECT_EQ(jobStateName(JobState::Done), "done");
   EXPECT_EQ(jobStateName(JobState::Failed), "failed");
   EXPECT_EQ(jobStateName(JobState::Cancelled), "cancelled");
+  EXPECT_EQ(jobStateName(JobState::WaitingForDisk), "waiting_for_disk");
 }
 
 }  // namespace

@@ -73,6 +73,7 @@ struct Request {
   bool tooLarge = false;
   bool writeFailed = false;
   int writeError = 0;  // errno of the failed write
+  std::string diskShort;  // or why it would have taken the disk's reserve
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
   std::atomic<int>* arriving =
@@ -795,12 +796,17 @@ struct Server::State {
       build.inputPath = resolved.path;
       build.inputName = input;
       build.sideFilesUnder = std::filesystem::absolute(config.inputs).string();
+      if (auto shortBy = jobs.diskShortFor(0))
+        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                         "cannot take the build: " + *shortBy);
     } else {
       if (req.writeFailed) {
         std::filesystem::remove(req.uploadPath);
-        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
-                         std::string("cannot store the upload: ") +
-                             (req.writeError ? std::strerror(req.writeError) : "a short write"));
+        return sendError(
+            c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+            "cannot store the upload: " + (!req.diskShort.empty() ? req.diskShort
+                                           : req.writeError       ? std::strerror(req.writeError)
+                                                                  : std::string("a short write")));
       }
       Json j = Json::object();
       std::string bad;
@@ -865,7 +871,7 @@ struct Server::State {
         try {
           mesh = unpackArchive(
               req.uploadPath, format == "zip" ? ArchiveFormat::Zip : ArchiveFormat::Tar, folder,
-              {.maxBytes = config.maxUploadBytes},
+              {.maxBytes = config.maxUploadBytes, .roomBytes = jobs.spareBytes()},
               j.contains("mesh") ? std::optional<std::string>(j["mesh"].get<std::string>())
                                  : std::nullopt);
         } catch (const ArchiveRefusal& refusal) {
@@ -890,11 +896,24 @@ struct Server::State {
     try {
       submitted = jobs.submit(build);
     } catch (const Error& e) {
-      // The job's record did not fit (a full disk): its upload goes with the answer.
+      // The job's record failed: its upload goes with the answer, whose
+      // status says by what (a full disk, a database another process holds).
       std::error_code ignored;
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
-      return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
-                       std::string("cannot record the job (disk full?): ") + e.what());
+      using Cause = JobsDatabaseError::Cause;
+      const auto* database = dynamic_cast<const JobsDatabaseError*>(&e);
+      const Cause cause = database ? database->cause() : Cause::Other;
+      if (cause == Cause::DiskFull)
+        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                         std::string("cannot record the job: the disk is full: ") + e.what());
+      if (cause == Cause::Busy)
+        return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
+                         std::string("cannot record the job: another process holds the jobs "
+                                     "database; try again later: ") +
+                             e.what(),
+                         {{"Retry-After", "5"}});
+      return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR,
+                       std::string("cannot record the job: ") + e.what());
     }
     if (!submitted) {
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build));
@@ -925,6 +944,14 @@ struct Server::State {
     }
     if (req.received > config.maxUploadBytes) {
       req.tooLarge = true;
+      ::close(req.uploadFd);
+      req.uploadFd = -1;
+      return;
+    }
+    // The reserve of the running builds is not the uploads' to take.
+    if (auto shortBy = jobs.diskShortFor(size)) {
+      req.writeFailed = true;
+      req.diskShort = *shortBy;
       ::close(req.uploadFd);
       req.uploadFd = -1;
       return;
@@ -1112,6 +1139,9 @@ struct Server::State {
           if (n && *n > limit)
             return self->sendError(c, *req, MHD_HTTP_CONTENT_TOO_LARGE,
                                    "the body is larger than " + std::to_string(limit) + " bytes");
+          if (auto shortBy = n && req->upload ? self->jobs.diskShortFor(*n) : std::nullopt)
+            return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                                   "cannot store the upload: " + *shortBy);
         }
         if (req->upload) {
           const std::string dir = self->config.root + "/.uploads";

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -135,6 +136,34 @@ TEST_F(ServerTest, EachFailureKindHasItsStatus) {
   EXPECT_EQ(job.status, 200u);
   EXPECT_EQ(job.json()["state"], "queued");
   EXPECT_EQ(job.json()["input"], "mesh.ply");
+}
+
+// A job whose record fails for another reason than a full disk is not 507:
+// a database another connection holds (BEGIN EXCLUSIVE) is 503 with
+// Retry-After, one whose table is not the server's (damaged) 500; each says
+// why, and an upload goes with its answer.
+TEST_F(ServerTest, AJobRecordThatFailsButNotForDiskIsNot507) {
+  sqlite3* other = nullptr;
+  ASSERT_EQ(sqlite3_open((dir + "/root/.svodag-serve/jobs.db").c_str(), &other), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(other, "BEGIN EXCLUSIVE;", nullptr, nullptr, nullptr), SQLITE_OK);
+  const Response locked =
+      request("POST", "/v1/builds?format=ply", "ply upload", "Content-Type: text/plain\r\n");
+  EXPECT_EQ(locked.status, 503u) << locked.body;
+  EXPECT_NE(locked.head.find("Retry-After: "), std::string::npos) << locked.head;
+  const std::string why = locked.json()["error"];
+  EXPECT_EQ(why.rfind("cannot record the job: another process holds the jobs database", 0), 0u)
+      << why;
+  EXPECT_TRUE(fs::is_empty(dir + "/root/.uploads"));
+  ASSERT_EQ(sqlite3_exec(other, "ROLLBACK; DROP TABLE jobs; CREATE TABLE jobs (x);", nullptr,
+                         nullptr, nullptr),
+            SQLITE_OK);
+  const Response damaged =
+      request("POST", "/v1/builds", nlohmann::json{{"input", "mesh.ply"}}.dump(),
+              "Content-Type: application/json\r\n");
+  EXPECT_EQ(damaged.status, 500u) << damaged.body;
+  const std::string broken = damaged.json()["error"];
+  EXPECT_EQ(broken.rfind("cannot record the job: jobs database: ", 0), 0u) << broken;
+  sqlite3_close(other);
 }
 
 TEST_F(ServerTest, AJsonBodyIsToldByItsMediaTypeInAnyCase) {

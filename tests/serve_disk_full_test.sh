@@ -51,7 +51,9 @@ mkdir -p "$work/ref"
 cp "$mesh" "$work/ref/upload.ply"
 "$svodag" build "$work/ref/upload.ply" --depth 6 --progress none -o "$work/reference.svdag" 2>/dev/null
 
-serve_here() { start_server --root "$root" --max-upload 4M --build-threads 1 "$@"; }
+# No reserve unless a scenario sets $reserve: the others meet the disk itself.
+reserve=0
+serve_here() { start_server --root "$root" --max-upload 4M --build-threads 1 --disk-reserve "$reserve" "$@"; }
 job_of() { sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$1"; }
 wait_for() { # wait_for ID STATE: the job's status in $work/body
   for _ in $(seq 3000); do
@@ -79,6 +81,31 @@ held_build() {
 # fill: the root's file system full to its last byte (a file of zeros).
 fill() { cat /dev/zero >"$root/filler" 2>/dev/null || true; }
 unfill() { rm -f "$root/filler"; }
+# fill_leaving BYTES: all but BYTES of the free space taken.
+fill_leaving() {
+  fill
+  rm -f "$root/filler"
+  head -c $(( $(df --output=avail -B1 "$root" | tail -1) - $1 )) /dev/zero >"$root/filler"
+}
+# gone PID: until the process has ended (a build let go that fails).
+gone() {
+  for _ in $(seq 3000); do kill -0 "$1" 2>/dev/null || return 0; sleep 0.1; done
+  fail "process $1 never ended"
+}
+# held_children N: the pids of the server's builds once N of them are
+# stopped at their crash point.
+held_children() {
+  for _ in $(seq 3000); do
+    local children stopped=0
+    children=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . || true)
+    for c in $children; do
+      [ "$(sed 's/.*) //' "/proc/$c/stat" 2>/dev/null | cut -d' ' -f1)" = T ] && stopped=$((stopped + 1))
+    done
+    [ "$stopped" -ge "$1" ] && { echo $children; return 0; }
+    sleep 0.1
+  done
+  fail "the server never held $1 builds"
+}
 # Raw clients on descriptors 10, 11, ...: open_upload FD QUERY FILE sends the
 # request and the first half of FILE, and returns once the server stored it.
 open_upload() {
@@ -179,19 +206,141 @@ uploads_empty "an upload with no room for its record"
 unfill
 stop_server
 
-# --- a build whose output write finds the disk full -----------------------------------
-SVODAG_CRASH_AT=write-section:1:stop serve_here
+# --- a build that runs out of disk among its tiles waits for disk and resumes ------------
+# Held between its second tile's file and that tile's journal line
+# (tile-built:2:stop), the disk filled, let go: the journal or the next tile
+# finds the disk full (exit 5). The job's record may wait for room itself;
+# given a little (under the 1 MiB a waiting job needs to be tried again) it
+# is "waiting_for_disk" with the build's reason, its work directory and
+# upload kept, no partial DAG. A server killed and started again keeps them
+# and the job waiting; once there is room the job resumes: the tiles
+# journaled before the disk filled are not built again (same inode and
+# ctime at the resumed build's output write, write-section:1:stop) and the
+# DAG is the uninterrupted build's.
+SVODAG_CRASH_AT=tile-built:2:stop serve_here
 held_build
-full=$held_job
+short=$held_job
 fill
 kill -CONT "$build_pid"
-wait_for "$full" failed
-grep -q "disk is full\|bytes left on the file system" "$work/body" || fail "the failed build's error: $(cat "$work/body")"
-ls "$root" | grep -q "$full" && fail "a partial output is left: $(ls "$root")"
+gone "$build_pid"
+# Room for the record, not for a retry of the build.
 unfill
-uploads_empty "the failed build"
+fill_leaving $((256 * 1024))
+wait_for "$short" waiting_for_disk
+grep -q 'No space left on device\|bytes left on the file system' "$work/body" || fail "its reason: $(cat "$work/body")"
+grep -q 'the job waits for disk' "$work/body" || fail "it does not say it waits: $(cat "$work/body")"
+ls "$root" | grep -q "$short" && fail "a partial output is left: $(ls "$root")"
+[ -d "$root/.work/$short" ] || fail "the work directory of a job waiting for disk is gone"
+finished=$(sed -n 's/^tile \([0-9a-f]*\) .*/\1/p' "$root/.work/$short/journal")
+[ -n "$finished" ] || fail "no tile was journaled before the disk filled: $(cat "$root/.work/$short/journal")"
+identities() { for t in $finished; do stat -c '%n %i %z' "$root/.work/$short/tiles/$t.svdag"; done; }
+before=$(identities)
+kill -9 "$pid"
+wait "$pid" 2>/dev/null || true
+pid=
+SVODAG_CRASH_AT=write-section:1:stop serve_here
+[ "$(code GET "/v1/builds/$short")" = 200 ] && grep -q '"state":"waiting_for_disk"' "$work/body" ||
+  fail "after a restart, the job waiting for disk: $(cat "$work/body")"
+[ -d "$root/.work/$short" ] && [ "$(ls "$root/.uploads" | wc -l)" = 1 ] ||
+  fail "a restart removed the work or the upload of a job waiting for disk"
+unfill
+wait_for "$short" running
+resumed=$(server_child)
+wait_stopped "$resumed"
+[ "$(identities)" = "$before" ] || fail "the tiles finished before the disk filled were built again:
+$before
+now:
+$(identities)"
+kill -CONT "$resumed"
+wait_for "$short" done
+[ "$(code GET "/v1/dags/$short")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
+  fail "the build resumed after a full disk is not the uninterrupted build's"
+uploads_empty "the resumed build"
 [ -z "$(ls -A "$root/.work")" ] || fail "its work directory is left: $(ls -A "$root/.work")"
 stop_server
+
+# --- two builds whose output writes find the disk full at once -------------------------
+# Both held at their output write (write-section:1:stop), the disk filled,
+# both let go: both wait for disk; room given, both resume (held again at
+# the same point, let go) and both DAGs are the uninterrupted build's.
+SVODAG_CRASH_AT=write-section:1:stop serve_here --max-builds 2
+for n in 1 2; do
+  [ "$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh")" = 202 ] ||
+    fail "build $n of two: $(cat "$work/body")"
+  two[$n]=$(job_of "$work/body")
+done
+for n in 1 2; do wait_for "${two[$n]}" running; done
+# One at a time, the disk filled again between: the space the first frees
+# as it fails must not let the second finish.
+for b in $(held_children 2); do
+  fill
+  kill -CONT "$b"
+  gone "$b"
+done
+fill_leaving $((256 * 1024))
+for n in 1 2; do wait_for "${two[$n]}" waiting_for_disk; done
+[ "$(ls "$root/.work" | wc -l)" = 2 ] || fail "the two waiting jobs' work: $(ls -A "$root/.work")"
+unfill
+for n in 1 2; do wait_for "${two[$n]}" running; done
+kill -CONT $(held_children 2)
+for n in 1 2; do
+  wait_for "${two[$n]}" done
+  [ "$(code GET "/v1/dags/${two[$n]}")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
+    fail "build $n of two resumed after a full disk is not the uninterrupted build's"
+done
+uploads_empty "the two resumed builds"
+stop_server
+
+# --- the disk's reserve for running builds (--disk-reserve) ----------------------------
+# With builds running (held at tile-built:1:stop), the server keeps the
+# reserve free for it: an upload whose declared length, or whose chunked
+# bytes as they arrive, would take the free space under it is 507 naming
+# the reserve, and leaves nothing; a job accepted before the free space
+# fell under it waits to start while another build runs (the server says
+# so), and starts once there is room again.
+reserve=$((16 * 1024 * 1024))
+SVODAG_CRASH_AT=tile-built:1:stop serve_here --max-builds 2
+held_build
+first_held=$held_job
+first_pid=$build_pid
+fill_leaving $((reserve + size / 2))
+[ "$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh")" = 507 ] ||
+  fail "an upload past the reserve: $(cat "$work/body")"
+grep -q "cannot store the upload: [0-9]* bytes are free .* keeps $reserve for the running builds (--disk-reserve)" "$work/body" ||
+  fail "its reason: $(cat "$work/body")"
+[ "$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" -H "Transfer-Encoding: chunked" --data-binary "@$mesh")" = 507 ] ||
+  fail "a chunked upload past the reserve: $(cat "$work/body")"
+grep -q "keeps $reserve for the running builds" "$work/body" || fail "its reason: $(cat "$work/body")"
+[ "$(ls "$root/.uploads" | wc -l)" = 1 ] || fail "the refused uploads left: $(ls -A "$root/.uploads")"
+unfill
+# A second build held beside the first, of one triangle (its end frees
+# next to nothing), and a third queued behind the two.
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' >"$work/one.obj"
+[ "$(code POST "/v1/builds?format=obj&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$work/one.obj")" = 202 ] ||
+  fail "the small build to hold: $(cat "$work/body")"
+second=$(job_of "$work/body")
+second_pid=$(held_children 2 | tr ' ' '\n' | grep -vx "$first_pid")
+[ "$(code POST "/v1/builds?format=ply&depth=6" -H "Content-Type: application/octet-stream" --data-binary "@$mesh")" = 202 ] ||
+  fail "the build to queue: $(cat "$work/body")"
+third=$(job_of "$work/body")
+fill_leaving $((reserve / 2))
+kill -CONT "$second_pid"
+wait_for "$second" done
+for _ in $(seq 3000); do grep -q "job $third waits to start: .*--disk-reserve of $reserve" "$work/serve.err" && break; sleep 0.1; done
+grep -q "job $third waits to start" "$work/serve.err" || fail "the queued job did not wait for the reserve: $(cat "$work/serve.err")"
+[ "$(code GET "/v1/builds/$third")" = 200 ] && grep -q '"state":"queued"' "$work/body" ||
+  fail "a job started into the running build's reserve: $(cat "$work/body")"
+unfill
+wait_for "$third" running
+kill -CONT $(held_children 2)
+for job in "$first_held" "$third"; do
+  wait_for "$job" done
+  [ "$(code GET "/v1/dags/$job")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
+    fail "a build beside the reserve is not the uninterrupted build's"
+done
+uploads_empty "the builds beside the reserve"
+stop_server
+reserve=0
 
 # --- a build that ends on a full disk: its end cannot be recorded yet -----------------
 # The server is held where a job's end is recorded (job-ended), the disk is
