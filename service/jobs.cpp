@@ -251,7 +251,15 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   while (running.step()) queue_.push_back(running.text(0));
   Statement queued(db_->handle, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq");
   while (queued.step()) queue_.push_back(queued.text(0));
-  execute(db_->handle, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  try {
+    execute(db_->handle, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
+  } catch (const JobsDatabaseError& e) {
+    // A server started again on a full disk serves: those jobs stay
+    // "running" in the database and are run from the queue all the same.
+    if (e.cause() != JobsDatabaseError::Cause::DiskFull) throw;
+    std::fprintf(stderr, "svodag-serve: the jobs left running stay so until they end: %s\n",
+                 e.what());
+  }
   // Jobs waiting for disk go on waiting: from the free space of now, not of
   // their failure, so a disk still as short restarts none of them.
   Statement waiting(db_->handle,
@@ -543,7 +551,8 @@ void JobRunner::removeUpload(const BuildRequest& request) {
 
 void JobRunner::run(const std::string& id) {
   std::optional<JobStatus> job = status(id);
-  if (!job || job->state != JobState::Queued) return;
+  // Running: left so by a server that died, on a disk too full to say queued.
+  if (!job || (job->state != JobState::Queued && job->state != JobState::Running)) return;
   bool cancelledEarly = false;
   {
     std::lock_guard lock(mutex_);
@@ -556,7 +565,15 @@ void JobRunner::run(const std::string& id) {
   // A build that finished while the previous server died before it could
   // say so: its output is whole (renamed into place), the job is done.
   if (!std::filesystem::exists(output)) {
-    setState(id, JobState::Running, "");
+    try {
+      setState(id, JobState::Running, "");
+    } catch (const JobsDatabaseError& e) {
+      // Only the start is not recorded: the build runs, and meets the full
+      // disk itself (it waits for disk); its end is recorded once there is room.
+      if (e.cause() != JobsDatabaseError::Cause::DiskFull) throw;
+      std::fprintf(stderr, "svodag-serve: job %s: its start is not recorded: %s\n", id.c_str(),
+                   e.what());
+    }
     std::string error;
     int exitCode = 0;
     bool cancelled = false;

@@ -11,8 +11,6 @@
 #     to its DAG;
 #   - an upload that fits the disk to its last page, leaving no room for
 #     the job's record, is 507, its folder gone;
-#   - a build whose output write finds the disk full fails with the build's
-#     message, leaves no partial file and no work directory;
 #   - a job whose end cannot be recorded (the server held at job-ended
 #     while the disk fills) stays "running" while the server answers, and
 #     is recorded done, its DAG whole, once there is room (it was recorded
@@ -21,6 +19,13 @@
 #   - slow clients holding every upload slot are 503 for others until
 #     --request-timeout closes them; two archives of the same member names
 #     build side by side;
+#   - builds that run out of disk (among their tiles, at their output write,
+#     two at once) wait for disk, their work kept, across a restart of the
+#     server, and resume once there is room: their finished tiles are not
+#     built again and their DAGs are the uninterrupted build's;
+#   - --disk-reserve: uploads that would take the free space under it are
+#     507, and a queued job does not start into it while another build runs;
+#   - a server killed while a build runs starts again on a full disk;
 #   - a server killed while an upload arrives removes it when it starts again.
 # Every client and build is held at a known point: a raw client sends half
 # its body and waits for the test, a build stops at SVODAG_CRASH_AT.
@@ -385,6 +390,27 @@ for n in 1 2; do
 done
 for n in 1 2; do wait_for "${same[$n]}" done; done
 uploads_empty "two archives of the same names"
+stop_server
+
+# --- a server killed while a build runs, started again on a full disk -----------------
+# The new server cannot record the build queued again (SQLITE_FULL): it
+# serves all the same (it exited, "database or disk is full"), the build
+# runs from its queue, meets the full disk and waits for it, and once there
+# is room it is done with the uninterrupted build's bytes.
+SVODAG_CRASH_AT=tile-built:1:stop serve_here
+held_build
+again=$held_job
+kill -9 "$pid"
+wait "$pid" 2>/dev/null || true
+pid=
+gone "$build_pid"  # it dies with its server
+fill
+serve_here
+[ "$(code GET "/v1/builds/$again")" = 200 ] || fail "a server started again on a full disk: $(cat "$work/body")"
+unfill
+wait_for "$again" done
+[ "$(code GET "/v1/dags/$again")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
+  fail "the build resumed by a server started on a full disk is not the uninterrupted build's"
 stop_server
 
 # --- a server killed while an upload arrives ------------------------------------------
