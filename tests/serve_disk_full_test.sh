@@ -83,14 +83,15 @@ held_build() {
   build_pid=$(server_child)
   wait_stopped "$build_pid"
 }
-# fill: the root's file system full to its last byte (a file of zeros).
-fill() { cat /dev/zero >"$root/filler" 2>/dev/null || true; }
+# fill: the root's file system full to its last byte (a file of zeros),
+# grown, never truncated first: a job waiting for disk must not see room
+# for a moment and resume.
+fill() { cat /dev/zero >>"$root/filler" 2>/dev/null || true; }
 unfill() { rm -f "$root/filler"; }
 # fill_leaving BYTES: all but BYTES of the free space taken.
 fill_leaving() {
   fill
-  rm -f "$root/filler"
-  head -c $(( $(df --output=avail -B1 "$root" | tail -1) - $1 )) /dev/zero >"$root/filler"
+  truncate -s "-$1" "$root/filler"
 }
 # gone PID: until the process has ended (a build let go that fails).
 gone() {
@@ -229,7 +230,6 @@ fill
 kill -CONT "$build_pid"
 gone "$build_pid"
 # Room for the record, not for a retry of the build.
-unfill
 fill_leaving $((256 * 1024))
 wait_for "$short" waiting_for_disk
 grep -q 'No space left on device\|bytes left on the file system' "$work/body" || fail "its reason: $(cat "$work/body")"
