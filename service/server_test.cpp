@@ -166,6 +166,40 @@ TEST_F(ServerTest, AJobRecordThatFailsButNotForDiskIsNot507) {
   sqlite3_close(other);
 }
 
+// A server whose disk reserve exceeds the free space refuses every new
+// build 507, naming the reserve: an upload by its declared length before its
+// body is read, a build from --inputs at once; neither leaves a file.
+TEST_F(ServerTest, BuildsThatWouldTakeTheDiskReserveAre507) {
+  server.reset();
+  jobs.reset();
+  RunnerConfig runner;
+  runner.root = dir + "/root";
+  runner.svodagBinary = "/bin/false";
+  runner.diskReserveBytes = uint64_t{1} << 62;  // more than any disk has free
+  jobs = std::make_unique<JobRunner>(runner);
+  ServerConfig config;
+  config.root = dir + "/root";
+  config.inputs = dir + "/inputs";
+  config.port = 0;
+  server = std::make_unique<Server>(config, *catalog, *jobs);
+  server->start();
+  const Response upload =
+      request("POST", "/v1/builds?format=ply", "ply upload", "Content-Type: text/plain\r\n");
+  EXPECT_EQ(upload.status, 507u) << upload.body;
+  const std::string why = upload.json()["error"];
+  EXPECT_NE(why.find("cannot store the upload: "), std::string::npos) << why;
+  EXPECT_NE(why.find(" for the running builds (--disk-reserve), 10 more do not fit"),
+            std::string::npos)
+      << why;
+  const Response input = request("POST", "/v1/builds", nlohmann::json{{"input", "mesh.ply"}}.dump(),
+                                 "Content-Type: application/json\r\n");
+  EXPECT_EQ(input.status, 507u) << input.body;
+  const std::string refused = input.json()["error"];
+  EXPECT_EQ(refused.rfind("cannot take the build: ", 0), 0u) << refused;
+  EXPECT_TRUE(fs::is_empty(dir + "/root/.uploads"));
+  EXPECT_EQ(jobs->queued(), 0u);
+}
+
 TEST_F(ServerTest, AJsonBodyIsToldByItsMediaTypeInAnyCase) {
   const std::string body = nlohmann::json{{"input", "absent.ply"}}.dump();
   // Read as JSON (the input is looked for: 404), not as an upload (400: no format).
