@@ -10,8 +10,8 @@
 //     interrupted (the out-of-core build's resume, pipeline/workdir.h).
 // A job's DAG is ROOT/ID.svdag, written atomically by the build. The work
 // directory lives only while the job can resume: it is removed when the job
-// ends (done, failed or cancelled), and a server that starts removes those no
-// waiting job owns. One server per root: the runner holds an exclusive lock
+// ends (done, failed or cancelled; one that ran out of disk waits for it and
+// resumes), and a server that starts removes those no waiting job owns. One server per root: the runner holds an exclusive lock
 // on ROOT/.svodag-serve/lock for its life, and a second one is refused.
 // SQLite is jobs.cpp's alone: this header names only the runner's handle.
 #include <atomic>
@@ -113,7 +113,8 @@ struct RunnerConfig {
   // Bytes of the root's file system kept free for the running builds
   // (--disk-reserve): uploads and new jobs that would take the free space
   // below it are refused 507, and a queued job waits for it while another
-  // build runs. About what a depth-14 build's work directory takes.
+  // build runs. A default, not an estimate of any build's need: give what the
+  // largest build's work directory takes (docs/scaling.md).
   uint64_t diskReserveBytes = kDefaultDiskReserve;
   static constexpr uint64_t kDefaultDiskReserve = uint64_t{1} << 30;
 };
