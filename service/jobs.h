@@ -11,9 +11,9 @@
 // A job's DAG is ROOT/ID.svdag, written atomically by the build. The work
 // directory lives only while the job can resume: it is removed when the job
 // ends (done, failed or cancelled; one that ran out of disk waits for it and
-// resumes), and a server that starts removes those no waiting job owns. One server per root: the runner holds an exclusive lock
-// on ROOT/.svodag-serve/lock for its life, and a second one is refused.
-// SQLite is jobs.cpp's alone: this header names only the runner's handle.
+// resumes), and a server that starts removes those no waiting job owns. One server per root: the
+// runner holds an exclusive lock on ROOT/.svodag-serve/lock for its life, and a second one is
+// refused. SQLite is jobs.cpp's alone: this header names only the runner's handle.
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>

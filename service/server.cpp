@@ -72,7 +72,7 @@ struct Request {
   uint64_t received = 0;
   bool tooLarge = false;
   bool writeFailed = false;
-  int writeError = 0;  // errno of the failed write
+  int writeError = 0;     // errno of the failed write
   std::string diskShort;  // or why it would have taken the disk's reserve
   unsigned status = 0;
   uint64_t bytesPlanned = 0;  // body bytes of the response
