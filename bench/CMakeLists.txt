@@ -25,3 +25,8 @@ target_link_libraries(compact_bench PRIVATE svodag::formats nlohmann_json::nlohm
 # The compact encodings traced in place against the plain DAG: docs/compact.md.
 add_executable(compact_trace_bench compact/compact_trace_bench.cpp)
 target_link_libraries(compact_trace_bench PRIVATE svodag::render svodag::pipeline svodag::formats Threads::Threads)
+
+# Frames with and without colours, one thread (docs/tracing.md).
+add_executable(colour_frames trace/colour_frames.cpp)
+target_include_directories(colour_frames PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(colour_frames PRIVATE svodag::render svodag::formats)

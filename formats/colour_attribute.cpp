@@ -955,10 +955,6 @@ std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const 
   const uint32_t size = uint32_t{1} << level;
   if (cell.x >= size || cell.y >= size || cell.z >= size) return std::nullopt;
   if (!compact_.empty()) return compactRank(level, cell);
-  auto octantAt = [&](int step) {
-    const int bit = level - 1 - step;
-    return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
-  };
   const int brickLevel = depth - 2;
   uint64_t index = 0;
   uint32_t ref = 0;
@@ -966,59 +962,87 @@ std::optional<uint64_t> ColourAttribute::rank(int level, VoxelCoord cell) const 
     const auto words = dag_.interior[size_t(l)];
     if (ref >= words.size()) return std::nullopt;  // rewritten in place past its level
     const uint32_t mask = childMaskOf(words[ref]);
-    const int octant = octantAt(l);
+    const int octant = cellOctant(cell, level, l);
     if (!(mask >> octant & 1)) return std::nullopt;
     const int slot = std::popcount(mask & ((1u << octant) - 1));
     if (ref + 1 + size_t(slot) >= words.size()) return std::nullopt;
-    for (int c = 0; c < slot; ++c) index += countBelow(l + 1, words[ref + 1 + size_t(c)], level);
+    index += cellsBefore(l, ref, 0, octant, level);
     ref = words[ref + 1 + size_t(slot)];
   }
   if (level <= brickLevel) return index;
   if (ref >= dag_.leaves.size()) return std::nullopt;
-  return rankInBrick(dag_.leaves[ref], level - brickLevel, octantAt(brickLevel),
-                     level == depth ? octantAt(brickLevel + 1) : 0, index);
+  return brickRank(dag_.leaves[ref], level, cell, index);
+}
+
+int ColourAttribute::cellOctant(VoxelCoord cell, int level, int l) {
+  const int bit = level - 1 - l;
+  return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
+}
+
+std::optional<uint64_t> ColourAttribute::brickRank(uint64_t brick, int level, VoxelCoord cell,
+                                                   uint64_t index) const {
+  const int brickLevel = dag_.depth - 2;
+  return rankInBrick(brick, level - brickLevel, cellOctant(cell, level, brickLevel),
+                     level == dag_.depth ? cellOctant(cell, level, brickLevel + 1) : 0, index);
+}
+
+// The cells of level k below the child a compact reference names at level
+// `child` (stored position `position`).
+uint64_t ColourAttribute::compactBelow(int child, uint64_t position, int k) const {
+  if (k == child) return 1;
+  if (child == dag_.depth - 2) {
+    if (position >= compactLeaves_.size() / 8) return 0;  // rewritten in place past its level
+    const uint64_t mask = readU64(compactLeaves_, 8 * position);
+    return k == dag_.depth ? uint64_t(std::popcount(mask)) : occupiedOctants(mask);
+  }
+  if (k == child + 1)
+    return uint64_t(
+        std::popcount(CompactLevelView::childMask(compact_[size_t(child)].header(position))));
+  if (position >= compact_[size_t(child)].size()) return 0;
+  return storedCount(child, position, k);
+}
+
+uint64_t ColourAttribute::cellsBefore(int l, uint64_t position, int transform, int octant,
+                                      int level) const {
+  uint64_t index = 0;
+  if (compact_.empty()) {
+    const auto words = dag_.interior[size_t(l)];
+    if (position >= words.size()) return 0;  // rewritten in place past its level
+    const uint32_t mask = childMaskOf(words[position]);
+    const int slot = std::popcount(mask & ((1u << octant) - 1));
+    for (int c = 0; c < slot && position + 1 + size_t(c) < words.size(); ++c)
+      index += countBelow(l + 1, words[position + 1 + size_t(c)], level);
+    return index;
+  }
+  // The instance's octant o is the stored node's octant transform^-1(o);
+  // the siblings before the child taken are the instance's octants before
+  // it, each counted at its stored octant.
+  const CompactLevelView& view = compact_[size_t(l)];
+  const uint32_t header = view.header(position);
+  const uint32_t mask = CompactLevelView::childMask(header);
+  const int inverse = inverseTransform(transform);
+  for (int o = 0; o < octant; ++o)
+    if (const int s = transformOctant(inverse, o); mask >> s & 1)
+      index += compactBelow(l + 1, view.reference(position, header, s) >> transformBits_, level);
+  return index;
 }
 
 // The rank through compact references (docs/format.md, section 16): `world`
-// maps the stored node onto the instance walked, so the instance's octant o
-// is the stored node's octant world^-1(o), and the siblings before the child
-// taken are the instance's octants before it, each counted at its stored
-// octant; a brick is the stored mask moved by `world`.
+// maps the stored node onto the instance walked; a brick is the stored mask
+// moved by `world`.
 std::optional<uint64_t> ColourAttribute::compactRank(int level, VoxelCoord cell) const {
-  const int depth = dag_.depth;
-  auto octantAt = [&](int step) {
-    const int bit = level - 1 - step;
-    return int((cell.x >> bit & 1) | (cell.y >> bit & 1) << 1 | (cell.z >> bit & 1) << 2);
-  };
-  const int brickLevel = depth - 2;
+  const int brickLevel = dag_.depth - 2;
   const uint64_t transformMask = (uint64_t{1} << transformBits_) - 1;
-  const uint64_t leaves = compactLeaves_.size() / 8;
-  // The cells of `level` below the child a reference names at level `child`.
-  auto below = [&](int child, uint64_t position) -> uint64_t {
-    if (level == child) return 1;
-    if (child == brickLevel) {
-      if (position >= leaves) return 0;  // rewritten in place past its level
-      const uint64_t mask = readU64(compactLeaves_, 8 * position);
-      return level == depth ? uint64_t(std::popcount(mask)) : occupiedOctants(mask);
-    }
-    if (level == child + 1)
-      return uint64_t(
-          std::popcount(CompactLevelView::childMask(compact_[size_t(child)].header(position))));
-    if (position >= compact_[size_t(child)].size()) return 0;
-    return storedCount(child, position, level);
-  };
   uint64_t index = 0, at = 0;
   int world = compact_[0].rootTransform();
   for (int l = 0; l < std::min(level, brickLevel); ++l) {
     const CompactLevelView& view = compact_[size_t(l)];
     const uint32_t header = view.header(at);
     const uint32_t mask = CompactLevelView::childMask(header);
-    const int inverse = inverseTransform(world);
-    const int octant = octantAt(l), stored = transformOctant(inverse, octant);
+    const int octant = cellOctant(cell, level, l),
+              stored = transformOctant(inverseTransform(world), octant);
     if (!(mask >> stored & 1)) return std::nullopt;
-    for (int o = 0; o < octant; ++o)
-      if (const int s = transformOctant(inverse, o); mask >> s & 1)
-        index += below(l + 1, view.reference(at, header, s) >> transformBits_);
+    index += cellsBefore(l, at, world, octant, level);
     const uint64_t ref = view.reference(at, header, stored);
     // Past the group: only a file rewritten in place after validation gives it.
     if ((ref & transformMask) >= uint64_t(view.group())) return std::nullopt;
@@ -1026,9 +1050,8 @@ std::optional<uint64_t> ColourAttribute::compactRank(int level, VoxelCoord cell)
     at = ref >> transformBits_;
   }
   if (level <= brickLevel) return index;
-  if (at >= leaves) return std::nullopt;
-  return rankInBrick(transformBrick(world, readU64(compactLeaves_, 8 * at)), level - brickLevel,
-                     octantAt(brickLevel), level == depth ? octantAt(brickLevel + 1) : 0, index);
+  if (at >= compactLeaves_.size() / 8) return std::nullopt;
+  return brickRank(transformBrick(world, readU64(compactLeaves_, 8 * at)), level, cell, index);
 }
 
 std::optional<Srgb8> ColourAttribute::colourAt(int level, VoxelCoord cell) const {

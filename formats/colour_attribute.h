@@ -137,6 +137,21 @@ class ColourAttribute {
   std::optional<uint64_t> rank(int level, VoxelCoord cell) const;
   // The colour of the cell, or nullopt when it is empty.
   std::optional<Srgb8> colourAt(int level, VoxelCoord cell) const;
+  // The rank from the path a walk took to the cell (the tracer's,
+  // render/trace.cpp), not from the root again: the sum over the path's
+  // nodes of cellsBefore, then brickRank past the bricks' level. The node of
+  // level l (< depth - 2) is at `position` (a word offset of the plain
+  // levels; a compact level's byte offset, seen through `transform`, the
+  // transforms composed along the path); the cells of `level` below its
+  // children in the real octants before `octant`.
+  uint64_t cellsBefore(int l, uint64_t position, int transform, int octant, int level) const;
+  // The rank of `cell` of `level` (> depth - 2) after `index` cells before
+  // its brick, whose voxels are `brick` (the leaf's mask, moved into place);
+  // nullopt when the cell is empty.
+  std::optional<uint64_t> brickRank(uint64_t brick, int level, VoxelCoord cell,
+                                    uint64_t index) const;
+  // The octant of the cell of `level` within its ancestor of level l < level.
+  static int cellOctant(VoxelCoord cell, int level, int l);
   // The value of rank `index` (< cellCount(level)) of `level`: O(1).
   Srgb8 value(int level, uint64_t index) const;
   // A whole level's colours in Morton order (cellCount(level) values).
@@ -153,6 +168,7 @@ class ColourAttribute {
   uint64_t countBelow(int childLevel, uint32_t ref, int k) const;
   uint64_t storedCount(int childLevel, uint64_t unit, int k) const;
   std::optional<uint64_t> compactRank(int level, VoxelCoord cell) const;
+  uint64_t compactBelow(int child, uint64_t position, int k) const;
 
   DagView dag_;
   // A compact file's levels (empty for a plain one): the interior levels

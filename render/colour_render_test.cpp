@@ -4,11 +4,14 @@
 #include <unistd.h>
 
 #include <array>
+#include <bit>
+#include <cmath>
 #include <filesystem>
 
 #include "core/dag.h"
 #include "core/morton.h"
 #include "core/voxel_set.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
@@ -127,6 +130,63 @@ TEST(ColourRender, ACompactFileRendersThePlainFilesColours) {
     std::filesystem::remove(path);
   }
   std::filesystem::remove(plainPath);
+}
+
+// Each hit's rank from its walk's path (traceManyRanked) is the rank the
+// colour attribute finds from the root, for the plain and compact levels,
+// one ray at a time or four interleaved, exact rays and cones (hits at
+// coarser levels), rays in raster order (consecutive hits share their
+// paths' upper part) and scattered.
+TEST(ColourRender, RanksFromTheWalksPathAreThoseFromTheRoot) {
+  for (const int group : {0, 8, 48}) {
+    const std::string path = colouredBunny(true, group);
+    const SvdagFile file = SvdagFile::open(path, false);
+    const SvdagContents& c = file.contents();
+    ASSERT_TRUE(c.colour);
+    const int depth = c.dag.depth;
+    const double size = double(1 << depth);
+    for (const int ways : {1, 4}) {
+      std::unique_ptr<Tracer> tracer = group ? makeCompactTracer(depth, c.compactLevels, ways)
+                                             : makeDagTracer(c.dag, DagLayout::InPlace, ways);
+      tracer->setColours(c.colour);
+      uint64_t ranked = 0, levelsSeen = 0;
+      // Directions reach the grid's middle at t = 1: cones stop at cubes
+      // 2, 4 and 16 voxels wide there (a voxel's level, the bricks', above).
+      for (const double cone : {0.0, 2.5, 5.0, 20.0})
+        for (int view = 0; view < 6; ++view) {
+          const std::array<double, 3> eye = {size * (0.5 + 1.3 * std::cos(view)),
+                                             size * (0.3 + 0.2 * view),
+                                             size * (0.5 + 1.3 * std::sin(view))};
+          std::vector<std::array<double, 3>> directions;
+          for (int y = 0; y < 32; ++y)
+            for (int x = 0; x < 32; ++x) {
+              // Raster order in the first views, a scattered order in the others.
+              const int k = view < 3 ? y * 32 + x : (y * 32 + x) * 389 % 1024;
+              const std::array<double, 3> at = {size * (0.2 + 0.6 * (k % 32) / 31.0),
+                                                size * (0.2 + 0.6 * (k / 32) / 31.0), size * 0.5};
+              directions.push_back({at[0] - eye[0], at[1] - eye[1], at[2] - eye[2]});
+            }
+          std::vector<RayHit> hits(directions.size());
+          tracer->traceManyRanked(RayBatch(std::span(&eye, 1), directions), kNoLimit, cone, 0,
+                                  hits);
+          for (const RayHit& h : hits) {
+            if (!h.hit) continue;
+            const int up = std::countr_zero(uint64_t(h.cubeSize));
+            const VoxelCoord cell{uint32_t(h.voxel[0] >> up), uint32_t(h.voxel[1] >> up),
+                                  uint32_t(h.voxel[2] >> up)};
+            ASSERT_NE(h.rank, RayHit::kNoRank) << "group " << group;
+            ASSERT_EQ(h.rank, *c.colour->rank(depth - up, cell))
+                << "group " << group << " ways " << ways << " cone " << cone << " level "
+                << depth - up;
+            ++ranked;
+            levelsSeen |= uint64_t{1} << (depth - up);
+          }
+        }
+      EXPECT_GT(ranked, 5000u);
+      EXPECT_GE(std::popcount(levelsSeen), 4) << "cones stop at coarser levels";
+    }
+    std::filesystem::remove(path);
+  }
 }
 
 }  // namespace

@@ -65,8 +65,12 @@ void tracePrimaryRays(const Tracer& tracer, const CameraRays& camera, const Prim
             continue;
           }
           std::array<RayHit, kBeam * kBeam> found;
-          tracer.traceMany(RayBatch(std::span(&camera.eye, 1), std::span(directions.data(), count)),
-                           kNoLimit, coneSlope, tStart, std::span(found.data(), count));
+          const RayBatch rays(std::span(&camera.eye, 1), std::span(directions.data(), count));
+          if (options.ranks)
+            tracer.traceManyRanked(rays, kNoLimit, coneSlope, tStart,
+                                   std::span(found.data(), count));
+          else
+            tracer.traceMany(rays, kNoLimit, coneSlope, tStart, std::span(found.data(), count));
           for (size_t i = 0; i < count; ++i) mySteps += found[i].steps, myHits += found[i].hit;
           sink.beam(worker, bx, by, bx1, by1, std::span(directions.data(), count),
                     std::span(found.data(), count));

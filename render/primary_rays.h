@@ -16,6 +16,9 @@ struct PrimaryRays {
   double lodPixels = 0;
   bool beams = true;
   int threads = 0;  // 0: one per core
+  // Each hit's cell rank, for colourAt (Tracer::traceManyRanked): where
+  // the hits are shaded with colours.
+  bool ranks = false;
 };
 class PixelSink {
  public:

@@ -41,11 +41,14 @@ Image render(const Tracer& tracer, const WorldTransform& transform, const Scene&
   const int threads = threadCount(scene.threads);
   Shader shader(tracer, transform, scene, camera, box, threads, image);
   PrimaryStats primary;
+  // The shader asks colourAt of every hit: their ranks then come from the walks' paths.
+  const bool ranks =
+      scene.effects.colours && scene.effects.shading == Shading::Lambert && tracer.hasColours();
   for (int sample = 0; sample < scene.samples; ++sample) {
     std::tie(camera.sampleX, camera.sampleY) = samplePoint(sample, scene.samples);
     shader.setSample(sample);
     PrimaryStats pass;
-    tracePrimaryRays(tracer, camera, {scene.lodPixels, scene.beams, threads}, shader, &pass);
+    tracePrimaryRays(tracer, camera, {scene.lodPixels, scene.beams, threads, ranks}, shader, &pass);
     primary.rays += pass.rays, primary.hits += pass.hits, primary.steps += pass.steps;
     primary.beams += pass.beams, primary.emptyBeams += pass.emptyBeams;
   }

@@ -444,6 +444,73 @@ void bricksIn(const Tree& tree, int level, typename Tree::Ref node,
   }
 }
 
+// Trees whose nodes are the file's own (the .svdag's levels in place, plain
+// or compact): their walks' paths name the nodes the colour ranks count
+// from. Each tree's node of an interior level as ColourAttribute::cellsBefore
+// takes it (position and transform), and the brick a brick-level node is.
+using CompactTracerTree = detail::CompactTreeOf<detail::BrickRefs::Stored>;
+std::pair<uint64_t, int> colourNode(const DagTree&, uint64_t ref) { return {ref, 0}; }
+std::pair<uint64_t, int> colourNode(const CompactTracerTree&, uint64_t ref) {
+  return {ref >> CompactTracerTree::kTransformShift, int(ref & 63)};
+}
+uint64_t colourBrick(const DagTree&, uint64_t ref) { return ref; }  // the Ref is the brick
+uint64_t colourBrick(const CompactTracerTree& tree, uint64_t ref) { return tree.brick(ref); }
+template <class Tree>
+constexpr bool kColourPaths =
+    std::is_same_v<Tree, DagTree> || std::is_same_v<Tree, CompactTracerTree>;
+
+// Each hit's cell rank from its walk's path (traverseMany's onHit), the same
+// as ColourAttribute::rank from the root: the sum of cellsBefore over the
+// path's nodes. Consecutive hits of a batch (neighbouring pixels) share the
+// upper part of their paths, so the sums down to where their cells part
+// are kept from the hit before, and only the levels below are counted.
+template <class Tree>
+class PathRanker {
+ public:
+  PathRanker(const Tree& tree, const ColourAttribute& colours) : tree_(tree), colours_(colours) {}
+  template <class Stack>
+  void operator()(const Stack& stack, RayHit& hit) const {
+    if (hit.cubeSize < 1 || !std::has_single_bit(uint64_t(hit.cubeSize))) return;
+    const int up = std::countr_zero(uint64_t(hit.cubeSize));  // levels above the voxels
+    const int depth = tree_.depth(), level = depth - up, brickLevel = depth - 2;
+    if (level < 0 || colours_.depth() != depth) return;
+    const VoxelCoord cell{uint32_t(hit.voxel[0] >> up), uint32_t(hit.voxel[1] >> up),
+                          uint32_t(hit.voxel[2] >> up)};
+    const int levels = std::min(level, brickLevel);
+    // before_[l] for l <= kept holds for this cell too: its octants at
+    // levels 0 .. kept - 1 are the last cell's.
+    int kept = 0;
+    if (level == level_) {
+      const uint32_t apart = (cell.x ^ last_.x) | (cell.y ^ last_.y) | (cell.z ^ last_.z);
+      kept = std::min(valid_, apart == 0 ? levels : level - int(std::bit_width(apart)));
+    }
+    for (int l = std::max(kept, 0); l < levels; ++l) {
+      const auto [position, transform] = colourNode(tree_, stack[size_t(depth - 1 - l)].ref);
+      before_[size_t(l) + 1] =
+          before_[size_t(l)] + colours_.cellsBefore(l, position, transform,
+                                                    ColourAttribute::cellOctant(cell, level, l),
+                                                    level);
+    }
+    level_ = level, last_ = cell, valid_ = levels;
+    if (level <= brickLevel) {
+      hit.rank = before_[size_t(level)];
+      return;
+    }
+    if (const std::optional<uint64_t> r = colours_.brickRank(
+            colourBrick(tree_, stack[1].ref), level, cell, before_[size_t(brickLevel)]))
+      hit.rank = *r;
+  }
+
+ private:
+  const Tree& tree_;
+  const ColourAttribute& colours_;
+  // The last hit's cell, its level, and the cells before its path's node
+  // at each level l <= valid_ (before_[0] = 0).
+  mutable std::array<uint64_t, kMaxDepth + 1> before_{};
+  mutable VoxelCoord last_{};
+  mutable int level_ = -1, valid_ = 0;
+};
+
 // `keep` holds whatever the tree points into that nobody else owns.
 template <class Tree>
 class TreeTracer final : public Tracer {
@@ -478,20 +545,18 @@ class TreeTracer final : public Tracer {
     if constexpr (kWide)
       if (lanes_ && coneSlope == 0 && rays.size() > detail::WideWalk<Tree>::kRaysInFlight)
         return detail::WideWalk<Tree>::run(tree_, bounds_, rays, tMax, tMin, hits.data());
-    switch (ways_) {
-      case 1:
-        return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin,
-                                             hits.data());
-      case 2:
-        return detail::traverseMany<Tree, 2>(tree_, bounds_, rays, tMax, coneSlope, tMin,
-                                             hits.data());
-      case 3:
-        return detail::traverseMany<Tree, 3>(tree_, bounds_, rays, tMax, coneSlope, tMin,
-                                             hits.data());
-      default:
-        return detail::traverseMany<Tree, 4>(tree_, bounds_, rays, tMax, coneSlope, tMin,
-                                             hits.data());
-    }
+    walkMany(rays, tMax, coneSlope, tMin, hits.data(), detail::NoHitHook{});
+  }
+  void traceManyRanked(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                       std::span<RayHit> hits) const override {
+    if constexpr (kColourPaths<Tree>)
+      if (colours()) {
+        if (hits.size() < rays.size())
+          throw Error(ErrorKind::Internal, "traceMany: fewer hits than rays");
+        return walkMany(rays, tMax, coneSlope, tMin, hits.data(),
+                        PathRanker<Tree>(tree_, *colours()));
+      }
+    traceMany(rays, tMax, coneSlope, tMin, hits);
   }
   double beamStart(const std::array<double, 3>& origin,
                    const std::array<std::array<double, 3>, 4>& corners,
@@ -518,6 +583,25 @@ class TreeTracer final : public Tracer {
   // pixel's 16 AO rays, short and of unequal length, go faster one at a
   // time).
   static constexpr bool kWide = std::is_same_v<Tree, TracingDagTree>;
+
+  template <class OnHit>
+  void walkMany(const RayBatch& rays, double tMax, double coneSlope, double tMin, RayHit* hits,
+                const OnHit& onHit) const {
+    switch (ways_) {
+      case 1:
+        return detail::traverseMany<Tree, 1>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits,
+                                             onHit);
+      case 2:
+        return detail::traverseMany<Tree, 2>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits,
+                                             onHit);
+      case 3:
+        return detail::traverseMany<Tree, 3>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits,
+                                             onHit);
+      default:
+        return detail::traverseMany<Tree, 4>(tree_, bounds_, rays, tMax, coneSlope, tMin, hits,
+                                             onHit);
+    }
+  }
 
   std::shared_ptr<const void> keep_;
   Tree tree_;
@@ -566,8 +650,8 @@ std::unique_ptr<Tracer> makeCompactTracer(int depth,
                                           int interleave) {
   uint64_t bytes = 0;
   for (auto level : levels) bytes += level.size();
-  using Tree = detail::CompactTreeOf<detail::BrickRefs::Stored>;
-  return std::make_unique<TreeTracer<Tree>>(Tree(depth, levels), bytes, nullptr, interleave);
+  return std::make_unique<TreeTracer<CompactTracerTree>>(CompactTracerTree(depth, levels), bytes,
+                                                         nullptr, interleave);
 }
 
 std::optional<std::array<float, 3>> Tracer::colourAt(const RayHit& hit) const {
@@ -576,9 +660,16 @@ std::optional<std::array<float, 3>> Tracer::colourAt(const RayHit& hit) const {
   const int up = std::countr_zero(uint64_t(hit.cubeSize));  // levels above the voxels
   const int level = colours_->depth() - up;
   if (level < 0) return std::nullopt;
-  const VoxelCoord cell{uint32_t(hit.voxel[0] >> up), uint32_t(hit.voxel[1] >> up),
-                        uint32_t(hit.voxel[2] >> up)};
-  const std::optional<Srgb8> c = colours_->colourAt(level, cell);
+  std::optional<Srgb8> c;
+  if (hit.rank != RayHit::kNoRank) {
+    // From the walk's path (traceManyRanked); past the level's cells only
+    // for a file rewritten under the trace, as colourAt's own check.
+    if (hit.rank < colours_->cellCount(level)) c = colours_->value(level, hit.rank);
+  } else {
+    const VoxelCoord cell{uint32_t(hit.voxel[0] >> up), uint32_t(hit.voxel[1] >> up),
+                          uint32_t(hit.voxel[2] >> up)};
+    c = colours_->colourAt(level, cell);
+  }
   if (!c) return std::nullopt;
   return std::array<float, 3>{srgb8ToLinear((*c)[0]), srgb8ToLinear((*c)[1]),
                               srgb8ToLinear((*c)[2])};

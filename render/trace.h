@@ -35,6 +35,11 @@ struct RayHit {
   int axis = 0;        // the face it was entered through: normal = -sign(dir[axis]) e_axis
   int normalSign = 0;  // +1 or -1; 0 when the ray starts inside the voxel
   uint64_t steps = 0;  // traversal steps (children entered or crossed)
+  // The hit cell's rank among its level's cells (Morton order), where
+  // Tracer::traceManyRanked found it from the walk's path; colourAt reads
+  // it instead of walking from the root. kNoRank: not found so.
+  uint64_t rank = kNoRank;
+  static constexpr uint64_t kNoRank = ~uint64_t{0};
 };
 
 constexpr double kNoLimit = std::numeric_limits<double>::infinity();
@@ -115,6 +120,16 @@ class Tracer {
     for (size_t i = 0; i < rays.size(); ++i)
       hits[i] = trace(rays.origin(i), rays.direction(i), tMax, coneSlope, tMin);
   }
+  // traceMany, and where the tracer has colours (setColours) and walks the
+  // file's own levels (the .svdag in place, plain or compact), each hit's
+  // cell rank from the path the walk took to it (RayHit::rank), for
+  // colourAt: primary rays that are shaded with colours. Elsewhere, only
+  // traceMany.
+  virtual void traceManyRanked(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                               std::span<RayHit> hits) const {
+    traceMany(rays, tMax, coneSlope, tMin, hits);
+  }
+  bool hasColours() const { return colours_ != nullptr; }
   // A distance from `origin` within which no set voxel lies in the pyramid
   // spanned by the four unit directions `corners` (in order around it),
   // found on non-empty cubes of `cellSize` voxels (a power of two: larger is
@@ -146,6 +161,7 @@ class Tracer {
   // The colour attribute of the file traced (formats/colour_attribute.h),
   // which must outlive the tracer as its levels do; null: none.
   void setColours(std::shared_ptr<const ColourAttribute> colours) { colours_ = std::move(colours); }
+  const ColourAttribute* colours() const { return colours_.get(); }
   // Bytes the traversal reads (the encoding, plus any index it needs).
   virtual uint64_t bytes() const = 0;
   // What rays are clipped to: cubes of 1/128 of the grid (VoxelBox).

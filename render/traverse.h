@@ -265,6 +265,8 @@ class RayWalk {
   // the nearest cube), and it must be traced again from the start.
   bool retrace() const { return retrace_; }
   const RayHit& result() const { return result_; }
+  // After a hit: the path to it, stack()[s] for s >= the hit cube's log2 size.
+  const Stack& stack() const { return stack_; }
 
   // A hit on the cube `size` wide at mirrored corner c, entered through a
   // plane of `axis` (-1: none, the walk started in it) at time t, into
@@ -505,13 +507,21 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
   return shared;
 }
 
+// What traverseMany does with each hit and the walk's path to it: nothing.
+struct NoHitHook {
+  template <class Stack>
+  void operator()(const Stack&, RayHit&) const {}
+};
+
 // The rays of a batch, all with the same tMax, cone and tMin, into
 // hits[i]: the same hits as traverse() ray by ray (in fewer steps: those
 // that start in sharedStart's node begin there), with kWays walks
-// interleaved a step at a time.
-template <class Tree, int kWays>
+// interleaved a step at a time. onHit(stack, hit) sees each hit with the
+// path its walk took (not a ray traced again from the start: its walk's
+// stack is gone).
+template <class Tree, int kWays, class OnHit = NoHitHook>
 void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays, double tMax,
-                  double coneSlope, double tMin, RayHit* hits) {
+                  double coneSlope, double tMin, RayHit* hits, const OnHit& onHit = {}) {
   const auto shared = sharedStart(tree, rays, tMin);
   const size_t count = rays.size();
   std::array<typename RayWalk<Tree>::Stack, kWays> stacks;
@@ -520,9 +530,13 @@ void traverseMany(const Tree& tree, const VoxelBox& bounds, const RayBatch& rays
   }
   (std::make_index_sequence<kWays>{});
   auto finish = [&](RayWalk<Tree>& walk, size_t i) {
-    hits[i] = walk.retrace() ? traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax,
-                                        coneSlope, 0, false)
-                             : walk.result();
+    if (walk.retrace()) {
+      hits[i] =
+          traverse(tree, bounds, rays.origin(i), rays.direction(i), tMax, coneSlope, 0, false);
+      return;
+    }
+    hits[i] = walk.result();
+    if (hits[i].hit) onHit(walk.stack(), hits[i]);
   };
   if constexpr (kWays == 1) {
     // One at a time: the walk's scalars stay in registers.

@@ -56,6 +56,10 @@ class ShadowRecorder final : public Tracer {
     }
     inner_.traceMany(rays, tMax, coneSlope, tMin, hits);
   }
+  void traceManyRanked(const RayBatch& rays, double tMax, double coneSlope, double tMin,
+                       std::span<RayHit> hits) const override {
+    inner_.traceManyRanked(rays, tMax, coneSlope, tMin, hits);  // primary rays: not recorded
+  }
   double beamStart(const std::array<double, 3>& origin,
                    const std::array<std::array<double, 3>, 4>& corners,
                    int64_t cellSize) const override {
