@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "bench/common/depth_list.h"
+#include "bench/common/bench_options.h"
 #include "bench/common/shadow_frame.h"
 #include "core/symmetry.h"
 #include "formats/compact.h"
@@ -28,11 +28,8 @@
 namespace svodag::bench {
 namespace {
 
-struct Options {
-  std::vector<std::string> scans;
-  std::vector<int> depths{12};
-  std::string cache = "/tmp/svodag-compact-trace-bench";
-  int size = 1024, threads = 1, turns = 5;
+struct Options : BenchOptions {
+  int turns = 5;
 };
 
 // The camera and sun of bench/trace (sceneWith there).
@@ -132,29 +129,10 @@ int run(const Options& o) {
 
 int main(int argc, char** argv) {
   svodag::bench::Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "compact_trace_bench: %s needs a value\n", arg.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    if (arg == "--depths")
-      o.depths = svodag::bench::parseDepthList(value());
-    else if (arg == "--cache")
-      o.cache = value();
-    else if (arg == "--size")
-      o.size = std::stoi(value());
-    else if (arg == "--threads")
-      o.threads = std::stoi(value());
-    else if (arg == "--turns")
-      o.turns = std::stoi(value());
-    else
-      o.scans.push_back(arg);
-  }
-  if (o.scans.empty()) {
+  o.cache = "/tmp/svodag-compact-trace-bench";
+  if (!svodag::bench::parseBenchOptions(
+          argc, argv, "compact_trace_bench", o,
+          {{"--turns", [&](const std::string& v) { o.turns = std::stoi(v); }}})) {
     std::fprintf(stderr,
                  "usage: compact_trace_bench SCAN... --depths 12,14 [--cache DIR] [--size 1024] "
                  "[--threads 1] [--turns 5]\n");

@@ -4,6 +4,8 @@
 //   trace_bench SCAN... --depths 12,14,16 --cache DIR [--size 1024] [--threads 2]
 //               [--svo-max-depth 16] [--pictures DIR]
 // Prints Markdown tables (bench/trace/run.sh puts them in docs/tracing.md).
+// Shadow rays are timed on their own (bench/common/shadow_frame.h), as
+// compact_trace_bench times them; the options are bench/common/bench_options.h.
 #include <unistd.h>
 
 #include <chrono>
@@ -13,7 +15,8 @@
 #include <string>
 #include <vector>
 
-#include "bench/common/depth_list.h"
+#include "bench/common/bench_options.h"
+#include "bench/common/shadow_frame.h"
 #include "bench/trace/peers.h"
 #include "core/dag.h"
 #include "core/svo.h"
@@ -28,13 +31,8 @@
 namespace svodag::bench {
 namespace {
 
-struct Options {
-  std::vector<std::string> scans;
-  std::vector<int> depths{12, 14, 16};
-  std::string cache = "/tmp/svodag-trace-bench";
+struct Options : BenchOptions {
   std::string pictures;
-  int size = 1024;
-  int threads = 2;
   int svoMaxDepth = 16;  // and each encoding only where it fits in memory
   // OpenVDB needs the voxels decoded: at 65536³ the bunny has 14.7 G voxels,
   // some 12 GB as bricks and far more as an OpenVDB tree, past this machine.
@@ -128,31 +126,39 @@ Scene sceneWith(const Options& o, bool shadows, int aoSamples) {
   return scene;
 }
 
-// Mrays/s of each kind of ray: primary from the shading-only frame, shadow
-// and AO from what they add to it.
+// Mrays/s of each kind of ray: primary from the shading-only frame; shadow
+// from a frame of shadow rays alone (bench/common/shadow_frame.h: the
+// batches the shaded frame traces, recorded once, traced on one thread, per
+// processor second); AO from what it adds to the frame with shadows.
 struct RayRates {
   double primary = 0, shadow = 0, ao = 0;
   uint64_t hits = 0;
 };
 
 RayRates measure(const Tracer& tracer, const WorldTransform& transform, const Options& o) {
-  // The three frames in turns, best of 5 (the AO frame of 3): the rates of
-  // shadow and AO rays are differences of frames, and a burst of load on
+  const std::vector<ShadowBatch> shadowRays =
+      recordShadowRays(tracer, transform, sceneWith(o, true, 0));
+  // The frames in turns, best of 5 (the AO frames of 3): a burst of load on
   // this shared machine then slows a turn of all of them, not one of them.
   Frame shading, shadows, ao;
   shading.seconds = shadows.seconds = ao.seconds = INFINITY;
+  ShadowFrame shadowOnly;
+  shadowOnly.seconds = INFINITY;
   for (int turn = 0; turn < 5; ++turn) {
     auto keepBest = [](Frame& best, const Frame& f) {
       if (f.seconds < best.seconds) best = f;
     };
     keepBest(shading, renderFrame(tracer, transform, sceneWith(o, false, 0), 1));
-    keepBest(shadows, renderFrame(tracer, transform, sceneWith(o, true, 0), 1));
-    if (turn < 3) keepBest(ao, renderFrame(tracer, transform, sceneWith(o, true, 16), 1));
+    if (ShadowFrame f = traceShadowFrame(tracer, shadowRays); f.seconds < shadowOnly.seconds)
+      shadowOnly = std::move(f);
+    if (turn < 3) {
+      keepBest(shadows, renderFrame(tracer, transform, sceneWith(o, true, 0), 1));
+      keepBest(ao, renderFrame(tracer, transform, sceneWith(o, true, 16), 1));
+    }
   }
   RayRates r;
   r.primary = double(shading.stats.primaryRays) / shading.seconds / 1e6;
-  r.shadow =
-      double(shadows.stats.shadowRays) / std::max(1e-9, shadows.seconds - shading.seconds) / 1e6;
+  r.shadow = double(shadowOnly.rays) / std::max(1e-9, shadowOnly.seconds) / 1e6;
   r.ao = double(ao.stats.aoRays) / std::max(1e-9, ao.seconds - shadows.seconds) / 1e6;
   r.hits = shading.stats.hits;
   return r;
@@ -327,8 +333,11 @@ int run(const Options& o) {
   }
   std::printf("## Rays per second on %d threads, %dx%d\n\n", o.threads, o.size, o.size);
   std::printf(
-      "Mrays/s. Primary: the shading-only frame; shadow and AO (16 samples, radius 8 voxels): the "
-      "time they add to it.\n\n");
+      "Mrays/s. Primary: the shading-only frame. Shadow: a frame of the shaded frame's shadow "
+      "rays alone, recorded once\n"
+      "and traced on one thread (`bench/common/shadow_frame.h`), Mrays per processor second. AO "
+      "(16 samples, radius 8\n"
+      "voxels): the time it adds to the frame with shadows.\n\n");
   std::printf(
       "| scan | grid | structure | bytes traced | primary | shadow | AO "
       "|\n|---|---|---|---|---|---|---|\n%s\n",
@@ -341,7 +350,9 @@ int run(const Options& o) {
       "\"in place\" traces the\n"
       "memory-mapped .svdag; \"frame\" is the tracing layout's whole shading-only frame of the "
       "first table. Shadow\n"
-      "rays are the renderer's.\n\n");
+      "rays are the renderer's: the DAG's as in the first table (one thread, per processor "
+      "second), Embree's on the\n"
+      "bench's threads, per second.\n\n");
   std::printf(
       "| scan | grid | DAG Mrays/s | in place | frame | OpenVDB | DAG ÷ OpenVDB | Embree | DAG ÷ "
       "Embree | shadow DAG / Embree | hits DAG / OpenVDB / Embree |\n"
@@ -372,28 +383,19 @@ int run(const Options& o) {
 
 int main(int argc, char** argv) {
   svodag::bench::Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) throw std::runtime_error(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--depths")
-      o.depths = svodag::bench::parseDepthList(value());
-    else if (a == "--cache")
-      o.cache = value();
-    else if (a == "--pictures")
-      o.pictures = value();
-    else if (a == "--size")
-      o.size = std::stoi(value());
-    else if (a == "--threads")
-      o.threads = std::stoi(value());
-    else if (a == "--svo-max-depth")
-      o.svoMaxDepth = std::stoi(value());
-    else if (a == "--vdb-max-depth")
-      o.vdbMaxDepth = std::stoi(value());
-    else
-      o.scans.push_back(a);
+  o.depths = {12, 14, 16};
+  o.cache = "/tmp/svodag-trace-bench";
+  o.threads = 2;
+  auto number = [](int& to) { return [&to](const std::string& v) { to = std::stoi(v); }; };
+  if (!svodag::bench::parseBenchOptions(
+          argc, argv, "trace_bench", o,
+          {{"--pictures", [&](const std::string& v) { o.pictures = v; }},
+           {"--svo-max-depth", number(o.svoMaxDepth)},
+           {"--vdb-max-depth", number(o.vdbMaxDepth)}})) {
+    std::fprintf(stderr,
+                 "usage: trace_bench SCAN... --depths 12,14,16 --cache DIR [--size 1024] "
+                 "[--threads 2] [--svo-max-depth 16] [--vdb-max-depth 14] [--pictures DIR]\n");
+    return 2;
   }
   try {
     return svodag::bench::run(o);
