@@ -171,12 +171,13 @@ class CompactTreeOf {
     }
     const CompactLevelView& view = levels_[size_t(level)];
     const uint32_t header = view.header(node >> kTransformShift);
-    // The tracer's tree hands the header on above the mask, for child().
-    if constexpr (kBricks == BrickRefs::Stored)
-      return kCompactTransformTables.moveMask[node & 63][CompactLevelView::childMask(header)] |
-             header << 8;
+    // Each header byte to its moved octants in one lookup, the two side by
+    // side: the child's mask is on the walk's chain of dependent loads.
     const auto& move = kCompactTransformTables.moveHeaderByte[node & 63];
-    return move[0][header & 0xff] | move[1][header >> 8];
+    const uint32_t mask = move[0][header & 0xff] | move[1][header >> 8];
+    // The tracer's tree hands the header on above the mask, for child().
+    if constexpr (kBricks == BrickRefs::Stored) return mask | header << 8;
+    return mask;
   }
   [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t mask, int octant) const {
     if (level >= depth_ - 2) {
