@@ -78,6 +78,10 @@ struct Tables {
   uint8_t inverse[kGroupMax];
   uint8_t mask[kGroupMax][256];  // a child mask under t
   uint8_t slot[256][8];          // octant o's child slot in a node of child mask m
+  // A node of child mask m under t: the slot of the child that lands in
+  // each of the image's child positions, 3 bits a position (by mask, then
+  // transform: a node reads one mask's row).
+  uint32_t sourceSlots[256][kGroupMax];
 
   Tables() {
     for (int t = 0; t < kGroupMax; ++t) {
@@ -133,6 +137,14 @@ struct Tables {
     for (int t = 0; t < kGroupMax; ++t)
       for (int u = 0; u < kGroupMax; ++u)
         if (compose[t][u] == 0) inverse[t] = uint8_t(u);
+    for (int m = 0; m < 256; ++m)
+      for (int t = 0; t < kGroupMax; ++t) {
+        uint32_t slots = 0;
+        int k = 0;
+        for (int q = 0; q < 8; ++q)
+          if (mask[t][m] >> q & 1) slots |= uint32_t(slot[m][octant[inverse[t]][q]]) << (3 * k++);
+        sourceSlots[m][t] = slots;
+      }
   }
 };
 
@@ -262,6 +274,25 @@ uint64_t leastMaskTransforms(int groupSize, uint8_t mask) {
     return out;
   }();
   return table[groupSize == int(SymmetryGroup::Full)][mask];
+}
+
+// The same split by the child slot each transform puts first (in the
+// image's first child position): only those that put a least child first
+// can give the least image, so a node tries those alone.
+using FirstSlotCandidates = std::array<std::array<uint64_t, 8>, 256>;
+const FirstSlotCandidates& firstSlotCandidates(int groupSize) {
+  static const std::array<FirstSlotCandidates, 2> table = [] {
+    std::array<FirstSlotCandidates, 2> out{};
+    for (int full = 0; full < 2; ++full)
+      for (int m = 1; m < 256; ++m)
+        for (uint64_t left = leastMaskTransforms(full ? 48 : 8, uint8_t(m)); left;
+             left &= left - 1) {
+          const int g = std::countr_zero(left);
+          out[full][m][tables().sourceSlots[m][g] & 7] |= uint64_t{1} << g;
+        }
+    return out;
+  }();
+  return table[groupSize == int(SymmetryGroup::Full)];
 }
 
 // Indices 0..n-1 of `keys` grouped by equal key, groups ascending: the
@@ -411,34 +442,50 @@ LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
                       const uint64_t* kidStabilizers) {
   const Tables& tab = tables();
-  ClassOf<NodeKey> c;
+  const int n = childCount(mask);
+  // Most children's classes have no symmetry: their transforms need no normalising.
+  bool symmetricKids = false;
+  for (int s = 0; s < n; ++s) symmetricKids |= kidStabilizers[s] != 1;
+  // The candidates that put a child of the least class first.
+  const std::array<uint64_t, 8>& bySlot = firstSlotCandidates(groupSize(group))[mask];
+  uint64_t candidates = 0;
+  uint32_t firstNode = UINT32_MAX;
+  for (int s = 0; s < n; ++s) {
+    if (bySlot[s] == 0) continue;
+    if (kids[s].node < firstNode) firstNode = kids[s].node, candidates = 0;
+    if (kids[s].node == firstNode) candidates |= bySlot[s];
+  }
+  uint64_t best[8];    // the least image's children so far
   uint64_t least = 0;  // transforms giving the representative
-  for (uint64_t left = leastMaskTransforms(groupSize(group), mask); left; left &= left - 1) {
+  for (uint64_t left = candidates; left; left &= left - 1) {
     const int g = std::countr_zero(left);
-    const uint8_t* sourceOctant = tab.octant[tab.inverse[g]];
+    const uint8_t* compose = tab.compose[g];
+    const uint32_t slots = tab.sourceSlots[mask][g];
     uint64_t image[8];
     int order = least == 0 ? -1 : 0;  // the image against the least: -1 less, 0 equal so far
     int k = 0;
-    for (uint32_t m = tab.mask[g][mask]; m; m &= m - 1, ++k) {
-      const int slot = tab.slot[mask][sourceOctant[std::countr_zero(m)]];
+    for (; k < n; ++k) {
+      const int slot = int(slots >> (3 * k) & 7);
       const SymChild& kid = kids[slot];
+      const int t = compose[kid.transform];
       image[k] = uint64_t(kid.node) << 8 |
-                 normalizedTransform(tab.compose[g][kid.transform], kidStabilizers[slot]);
-      if (order == 0 && image[k] != c.representative[1 + k]) {
-        if (image[k] > c.representative[1 + k]) break;
+                 (symmetricKids ? normalizedTransform(t, kidStabilizers[slot]) : uint8_t(t));
+      if (order == 0 && image[k] != best[k]) {
+        if (image[k] > best[k]) break;
         order = -1;
       }
     }
-    if (order == 0 && k < std::popcount(mask)) continue;  // greater: left the loop early
+    if (k < n) continue;  // greater: left the loop early
     if (order == 0) {
       least |= uint64_t{1} << g;
       continue;
     }
-    c.representative = {};
-    c.representative[0] = tab.mask[g][mask];
-    std::copy(image, image + k, c.representative.begin() + 1);
+    std::copy(image, image + n, best);
     least = uint64_t{1} << g;
   }
+  ClassOf<NodeKey> c;
+  c.representative[0] = tab.mask[std::countr_zero(least)][mask];
+  std::copy(best, best + n, c.representative.begin() + 1);
   setTransformAndStabilizer(least, c);
   return {c.representative, c.transform, c.stabilizer};
 }

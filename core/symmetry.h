@@ -18,6 +18,7 @@
 // is its own mirror image can be reached by several). So the reduced DAG, and
 // every byte encoded from it, depends only on the voxel set and the group.
 #include <array>
+#include <bit>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -32,6 +33,16 @@ enum class SymmetryGroup : uint8_t {
   Full = 48,        // the 48 axis permutations with reflections
 };
 inline int groupSize(SymmetryGroup group) { return int(group); }
+
+// The children of a child mask, from a table: std::popcount is a library
+// call on the x86-64 baseline (no POPCNT), and the reduction asks per node.
+inline constexpr std::array<uint8_t, 256> kChildCounts = [] {
+  std::array<uint8_t, 256> counts{};
+  for (int m = 0; m < 256; ++m) counts[m] = uint8_t(std::popcount(unsigned(m)));
+  return counts;
+}();
+inline int childCount(uint8_t mask) { return kChildCounts[mask]; }
+
 // Bits a reference needs for a transform of the group: 3 or 6.
 int transformBits(SymmetryGroup group);
 

@@ -169,9 +169,18 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above) 
   std::vector<uint64_t> count(nodes, 0);
   for (const SymChild& c : above.children) ++count[c.node];
   std::vector<uint32_t> order(nodes);
-  std::iota(order.begin(), order.end(), 0u);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
+  const uint64_t most = nodes == 0 ? 0 : *std::max_element(count.begin(), count.end());
+  if (most >= nodes) {  // a histogram of the counts would outgrow the order
+    std::iota(order.begin(), order.end(), 0u);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
+    return order;
+  }
+  // The same order by counting: most referenced first, by index among equal counts.
+  std::vector<uint32_t> start(size_t(most) + 2, 0);  // start[most - c]: where count c goes
+  for (uint64_t c : count) ++start[size_t(most - c) + 1];
+  for (size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
+  for (uint32_t i = 0; i < nodes; ++i) order[start[size_t(most - count[i])]++] = i;
   return order;
 }
 
