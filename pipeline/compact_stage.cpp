@@ -68,34 +68,57 @@ class LevelReader {
   std::vector<uint8_t> buffer_;
 };
 
+// The set bits of a word without a library call (the x86-64 baseline has no
+// POPCNT, and std::popcount calls libgcc): one per child reference looked up.
+inline int bitsSet(uint64_t x) {
+  x -= x >> 1 & 0x5555555555555555u;
+  x = (x & 0x3333333333333333u) + (x >> 2 & 0x3333333333333333u);
+  x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fu;
+  return int(x * 0x0101010101010101u >> 56);
+}
+
 // Which words of a plain interior level start a node: a reference (a word
-// offset) to its node's ordinal in constant time, a bit and a half per word.
+// offset) to its node's ordinal in constant time, two bits per word. A
+// block's bits and its count before sit side by side: one miss a lookup.
 class NodeStarts {
  public:
   void add(uint64_t word) {
-    if (word / 64 >= bits_.size()) bits_.resize(word / 64 + 1, 0);
-    bits_[word / 64] |= uint64_t{1} << (word % 64);
+    if (word / 64 >= blocks_.size()) blocks_.resize(word / 64 + 1);
+    blocks_[word / 64].bits |= uint64_t{1} << (word % 64);
   }
   void finish() {
-    before_.resize(bits_.size());
     uint32_t count = 0;
-    for (size_t b = 0; b < bits_.size(); ++b) {
-      before_[b] = count;
-      count += uint32_t(std::popcount(bits_[b]));
+    for (Block& block : blocks_) {
+      block.before = count;
+      count += uint32_t(bitsSet(block.bits));
     }
   }
   // The ordinal of the node at `word`; Error (Internal) when no node starts there.
   uint32_t ordinal(uint64_t word) const {
     const uint64_t block = word / 64, bit = uint64_t{1} << (word % 64);
-    if (block >= bits_.size() || !(bits_[block] & bit))
+    if (block >= blocks_.size() || !(blocks_[block].bits & bit))
       throw Error(ErrorKind::Internal, "compact stage: a reference to no node of the merged level");
-    return before_[block] + uint32_t(std::popcount(bits_[block] & (bit - 1)));
+    return blocks_[block].before + uint32_t(bitsSet(blocks_[block].bits & (bit - 1)));
   }
-  uint64_t bytes() const { return bits_.size() * 8 + before_.size() * 4; }
+  // Asks for the block ordinal(word) reads (clamped: a prefetch under a branch is dropped).
+  void prefetch(uint64_t word) const {
+    __builtin_prefetch(blocks_.data() + std::min<uint64_t>(word / 64, blocks_.size()));
+  }
+  uint64_t bytes() const { return blocks_.size() * sizeof(Block); }
+  // `f(word)` for each node's first word, in order (by ordinal).
+  template <class F>
+  void forEachStart(F f) const {
+    for (size_t b = 0; b < blocks_.size(); ++b)
+      for (uint64_t w = blocks_[b].bits; w; w &= w - 1)
+        f(uint64_t(b) * 64 + uint64_t(std::countr_zero(w)));
+  }
 
  private:
-  std::vector<uint64_t> bits_;
-  std::vector<uint32_t> before_;
+  struct Block {
+    uint64_t bits = 0;    // a bit per word: a node starts there
+    uint32_t before = 0;  // nodes starting in the blocks before
+  };
+  std::vector<Block> blocks_;
 };
 
 // In a map's transform byte: the class has a stabilizer beyond the identity.
@@ -125,7 +148,7 @@ struct FoldedLevel {
 };
 
 uint64_t hashOf(const SymNodeKey& key) {
-  return XXH3_64bits(key.data(), 8 * size_t(1 + std::popcount(key[0])));
+  return XXH3_64bits(key.data(), 8 * size_t(1 + childCount(uint8_t(key[0]))));
 }
 
 SymNodeKey keyAt(const SymLevel& level, uint32_t i) {
@@ -152,6 +175,14 @@ class NodeFolder {
   void prefetch(uint64_t hash) const {
     __builtin_prefetch(table_.data() + (uint32_t(hash) & (table_.size() - 1)));
   }
+  // Once that slot is in: asks for the node it names when the tag matches
+  // (most keys are folded onto a node already there, compared in full).
+  void prefetchMatch(uint64_t hash) const {
+    const Slot slot = table_[uint32_t(hash) & (table_.size() - 1)];
+    const uint32_t id = slot.tag == uint32_t(hash) && slot.id != kEmpty ? slot.id : 0;
+    __builtin_prefetch(out_.level.masks.data() + id);
+    __builtin_prefetch(out_.level.firstChild.data() + id);
+  }
   // The node's index among the distinct nodes folded so far; `hash`: hashOf(key).
   uint32_t add(const SymNodeKey& key, uint64_t hash, uint64_t stabilizer) {
     SymLevel& level = out_.level;
@@ -164,7 +195,7 @@ class NodeFolder {
           throw Error(ErrorKind::Usage, "a compact DAG level exceeds 2^32 nodes");
         table_[at] = {tag, uint32_t(level.nodeCount())};
         level.masks.push_back(uint8_t(key[0]));
-        for (int i = 0, n = std::popcount(key[0]); i < n; ++i)
+        for (int i = 0, n = childCount(uint8_t(key[0])); i < n; ++i)
           level.children.push_back({uint32_t(key[1 + i] >> 8), uint8_t(key[1 + i] & 0xff)});
         level.firstChild.push_back(level.children.size());
         out_.stabilizer.push_back(stabilizer);
@@ -252,8 +283,10 @@ constexpr size_t kBatchNodes = 16384;
 // How many keys ahead the fold prefetches their first slots: about a miss's
 // latency of folding work.
 constexpr size_t kFoldAhead = 16;
-// The same for the map of the level below, in nodes (up to 8 children each).
+// The same for the map of the level below, in nodes (up to 8 children each),
+// and for the node starts of the level below.
 constexpr size_t kMapAhead = 4;
+constexpr size_t kStartsAhead = 4;
 
 // One plain node as read: its child mask and its children's classes.
 struct PlainNode {
@@ -273,41 +306,52 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   std::vector<uint32_t> id;  // each plain node's first appearance, then its canonical index
   id.reserve(size_t(plain.nodes));
   map.transform.reserve(size_t(plain.nodes));
-  std::vector<PlainNode> batch;
+  // Allocated once: a node is written before it is read, so it need not be zeroed.
+  std::vector<PlainNode> batch(kBatchNodes);
   std::vector<NodeClass> classes;
   std::vector<uint64_t> hashes;  // of the classes' keys, computed on the threads
   for (uint64_t word = 0; !reader.done();) {
-    batch.clear();
-    while (!reader.done() && batch.size() < kBatchNodes) {
-      PlainNode& node = batch.emplace_back();
+    size_t count = 0;
+    while (!reader.done() && count < kBatchNodes) {
+      PlainNode& node = batch[count++];
       uint32_t header;
       std::memcpy(&header, reader.next(4), 4);
       node.mask = uint8_t(childMaskOf(header));
-      const int n = std::popcount(node.mask);
+      const int n = childCount(node.mask);
       const uint8_t* refs = reader.next(size_t(n) * 4);
-      for (int c = 0; c < n; ++c) {
-        uint32_t ref;
-        std::memcpy(&ref, refs + 4 * c, 4);
+      for (int c = 0; c < n; ++c) std::memcpy(&node.kids[c].node, refs + 4 * c, 4);
+      map.starts.add(word);
+      word += 1 + uint64_t(n);
+    }
+    // The references to ordinals: the blocks of the starts below are read at
+    // random, so a node kStartsAhead on asks for its blocks first.
+    for (size_t i = 0; i < count; ++i) {
+      if (!childrenAreLeaves) {
+        const PlainNode& ahead = batch[std::min(i + kStartsAhead, count - 1)];
+        for (int c = 0, n = childCount(ahead.mask); c < n; ++c)
+          below.starts.prefetch(ahead.kids[c].node);
+      }
+      PlainNode& node = batch[i];
+      for (int c = 0, n = childCount(node.mask); c < n; ++c) {
+        const uint32_t ref = node.kids[c].node;
         const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
         if (ordinal >= below.node.size())
           throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
         node.kids[c].node = ordinal;  // its class below, once the batch is read
       }
-      map.starts.add(word);
-      word += 1 + uint64_t(n);
     }
     // The map below is read at random: the children of a node kMapAhead
     // nodes on are asked for while this one's are looked up.
-    for (size_t i = 0; i < batch.size(); ++i) {
-      if (i + kMapAhead < batch.size()) {
+    for (size_t i = 0; i < count; ++i) {
+      if (i + kMapAhead < count) {
         const PlainNode& ahead = batch[i + kMapAhead];
-        for (int c = 0, n = std::popcount(ahead.mask); c < n; ++c) {
+        for (int c = 0, n = childCount(ahead.mask); c < n; ++c) {
           __builtin_prefetch(&below.node[ahead.kids[c].node]);
           __builtin_prefetch(&below.transform[ahead.kids[c].node]);
         }
       }
       PlainNode& node = batch[i];
-      for (int c = 0, n = std::popcount(node.mask); c < n; ++c) {
+      for (int c = 0, n = childCount(node.mask); c < n; ++c) {
         const uint32_t ordinal = node.kids[c].node;
         const uint8_t transform = below.transform[ordinal];
         node.kids[c] = {below.node[ordinal], uint8_t(transform & ~kSymmetric)};
@@ -316,17 +360,18 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
       }
     }
     // The classes are independent of each other; the folding is in order.
-    classes.resize(batch.size());
-    hashes.resize(batch.size());
-    const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
+    classes.resize(count);
+    hashes.resize(count);
+    const size_t share = (count + size_t(threads) - 1) / size_t(threads);
     onThreads(threads, [&](int t) {
-      for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i) {
+      for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
         classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
         hashes[i] = hashOf(classes[i].representative);
       }
     });
-    for (size_t i = 0; i < classes.size(); ++i) {
-      if (i + kFoldAhead < classes.size()) folder.prefetch(hashes[i + kFoldAhead]);
+    for (size_t i = 0; i < count; ++i) {
+      if (i + kFoldAhead < count) folder.prefetch(hashes[i + kFoldAhead]);
+      folder.prefetchMatch(hashes[std::min(i + kFoldAhead / 2, count - 1)]);
       const NodeClass& cls = classes[i];
       id.push_back(folder.add(cls.representative, hashes[i], cls.stabilizer));
       map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
@@ -336,20 +381,28 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   peak = std::max(peak, below.bytes() + folder.bytes() + id.size() * 5 + map.starts.bytes());
 
   folder.release();
-  // Canonical order: by a 64-bit prefix of the key (mask, first child),
-  // then by the whole key only where the prefixes are equal.
+  // Canonical order: by a 64-bit prefix of the key (the mask, then as many
+  // children as 56 bits hold, each in the bits the level below's indices
+  // need: fewer ties, each a walk of two child lists), then by the whole key
+  // only where the prefixes are equal.
   const SymLevel& level = out.level;
   struct Prefixed {
     uint64_t prefix;
     uint32_t id;
   };
+  const int childBits = int(std::bit_width(uint64_t(below.stabilizer.size()))) + 8;
   std::vector<Prefixed> sorted(level.nodeCount());
   for (uint32_t i = 0; i < sorted.size(); ++i) {
-    const SymChild first = level.children[level.firstChild[i]];
-    sorted[i] = {uint64_t(level.masks[i]) << 56 |
-                     std::min<uint64_t>(uint64_t(first.node) << 8 | first.transform,
-                                        (uint64_t{1} << 56) - 1),
-                 i};
+    uint64_t prefix = level.masks[i];
+    for (uint64_t c = level.firstChild[i], room = 56; room > 0; ++c) {
+      const uint64_t child = c < level.firstChild[i + 1] ? uint64_t(level.children[c].node) << 8 |
+                                                               level.children[c].transform
+                                                         : 0;
+      const int take = int(std::min<uint64_t>(room, uint64_t(childBits)));
+      prefix = prefix << take | child >> (childBits - take);  // a cut child: its high bits
+      room -= uint64_t(take);
+    }
+    sorted[i] = {prefix, i};
   }
   auto childLess = [](const SymChild& x, const SymChild& y) {
     return x.node != y.node ? x.node < y.node : x.transform < y.transform;
@@ -529,9 +582,20 @@ class SpillSorter {
     buffer_.push_back(record);
     if (buffer_.size() == bufferRecords_) writeRun();
   }
+  // Records already in order, none pushed otherwise (a level the in-memory
+  // path reduced, handed over): one run, through a small buffer, unsorted.
+  void pushInOrder(const T& record) {
+    if (ordered_.capacity() == 0) {
+      ordered_.reserve(kOrderedRecords);
+      space_.hold(kOrderedRecords * sizeof(T));
+    }
+    ordered_.push_back(record);
+    if (ordered_.size() == kOrderedRecords) flushOrdered();
+  }
   // After the last push: the last run written and the buffer let go.
   void finish() {
     writeRun();
+    flushOrdered();
     release();
   }
   // The next record in order; false after the last. Push no more once called.
@@ -557,9 +621,18 @@ class SpillSorter {
     runs_.push_back({begin, file_->size()});
     buffer_.clear();
   }
+  void flushOrdered() {
+    if (ordered_.empty()) return;
+    if (runs_.empty()) runs_.push_back({file_->size(), file_->size()});
+    file_->append(ordered_.data(), ordered_.size() * sizeof(T));
+    runs_.back().end = file_->size();
+    ordered_.clear();
+  }
   void release() {
     if (buffer_.capacity() != 0) space_.drop(bufferRecords_ * sizeof(T));
+    if (ordered_.capacity() != 0) space_.drop(kOrderedRecords * sizeof(T));
     freeVector(buffer_);
+    freeVector(ordered_);
   }
   size_t fanIn() const { return size_t(std::max<uint64_t>(2, space_.readBytes / kMinRunBuffer)); }
   void openReaders(size_t from, size_t to) {
@@ -620,10 +693,12 @@ class SpillSorter {
     return true;
   }
   static constexpr uint64_t kMinRunBuffer = uint64_t{16} << 10;
+  static constexpr size_t kOrderedRecords = (size_t{256} << 10) / sizeof(T);
   SpillSpace& space_;
   std::unique_ptr<SpillFile> file_;
   size_t bufferRecords_;
   std::vector<T> buffer_;
+  std::vector<T> ordered_;  // pushInOrder's
   std::vector<Run> runs_;
   std::vector<RunReader<T>> readers_;
   std::vector<size_t> heap_;  // readers not yet drained, least front first
@@ -755,7 +830,7 @@ std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGrou
     for (uint32_t node = 0; !reader.done(); ++node) {
       uint32_t header;
       std::memcpy(&header, reader.next(4), 4);
-      const int n = std::popcount(childMaskOf(header));
+      const int n = childCount(uint8_t(childMaskOf(header)));
       const uint8_t* refs = reader.next(size_t(n) * 4);
       for (int c = 0; c < n; ++c) {
         uint32_t ref;
@@ -793,7 +868,7 @@ std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGrou
         uint32_t header;
         std::memcpy(&header, reader.next(4), 4);
         p.mask = uint8_t(childMaskOf(header));
-        const int n = std::popcount(p.mask);
+        const int n = childCount(p.mask);
         reader.next(size_t(n) * 4);
         for (int c = 0; c < n; ++c) {
           if (!resolved.next(child) || child.node != node || child.slot != c)
@@ -850,7 +925,7 @@ std::unique_ptr<SpilledValues> storedRanks(uint64_t nodes, const ClassFile& abov
                                            SpillSpace& space) {
   SpillSorter<uint32_t, std::less<uint32_t>> children(space);
   for (RunReader<SymNodeKey> r = above.reader(); !r.empty(); r.pop())
-    for (int c = 0, n = std::popcount(r.front()[0]); c < n; ++c)
+    for (int c = 0, n = childCount(uint8_t(r.front()[0])); c < n; ++c)
       children.push(uint32_t(r.front()[1 + c] >> 8));
   SpillSorter<CountRecord, MostReferenced> counts(space);
   uint32_t k = 0;
@@ -943,7 +1018,7 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
     SpillSorter<ChildUse, ByChild> uses(space);
     uint32_t node = 0;
     for (RunReader<SymNodeKey> r = level.reader(); !r.empty(); r.pop(), ++node)
-      for (int s = 0, n = std::popcount(r.front()[0]); s < n; ++s)
+      for (int s = 0, n = childCount(uint8_t(r.front()[0])); s < n; ++s)
         uses.push(
             {uint32_t(r.front()[1 + s] >> 8), node, uint8_t(s), uint8_t(r.front()[1 + s] & 0xff)});
     IndexedValue ref{};
@@ -971,7 +1046,7 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
       s.rank = rank.value;
       s.k = node;
       s.mask = uint8_t(r.front()[0]);
-      for (int c = 0, n = std::popcount(s.mask); c < n; ++c) {
+      for (int c = 0, n = childCount(s.mask); c < n; ++c) {
         if (!values.next(v) || v.node != node || v.slot != c)
           throw Error(ErrorKind::Internal, "compact stage: a spilled value out of order");
         s.values[c] = v.value;
@@ -1003,68 +1078,82 @@ constexpr uint64_t kSpillFixedBytes = uint64_t{8} << 20;
 // The least the sorts must have: below it, the build stops (Limit).
 constexpr uint64_t kSpillLeastSortBytes = uint64_t{1} << 20;
 
-CompactedDag compactSpilling(int depth, const std::vector<LevelSource>& plain,
-                             const CompactStageOptions& options, int reported) {
-  // The levels the in-memory path reported before it gave up are not reported twice.
-  auto onLevel = [&](int g) {
-    if (reported > 0)
-      --reported;
-    else if (options.onLevel)
-      options.onLevel(g);
-  };
-  const int count = depth - 1;
-  const Interrupter& interrupter =
-      options.interrupter ? *options.interrupter : Interrupter::never();
-  const int threads = std::max(1, options.threads);
+// What the spilling path carries from one level to the next: the map of
+// the level below, and that level reduced but not yet written (the leaves,
+// or an interior level and what references to the level under it hold).
+struct SpillCarry {
+  std::unique_ptr<SpilledMap> map;
+  std::unique_ptr<RecordFile<uint64_t>> leaves;
+  std::unique_ptr<ClassFile> pending;
+  std::unique_ptr<SpilledValues> referenceOf;
+};
+
+SpillSpace spillSpaceOf(const CompactStageOptions& options) {
   SpillSpace space;
   space.path = options.spillPath;
   const uint64_t sorts = options.memoryLimit - kSpillFixedBytes;
   space.sortBytes = options.spillSortBytes ? options.spillSortBytes : sorts / 4;
   space.readBytes = space.sortBytes / 2;
-  CompactedDag out;
-  out.levels.resize(size_t(count));
+  return space;
+}
 
-  auto leaves = std::make_unique<RecordFile<uint64_t>>(space);
-  std::unique_ptr<SpilledMap> map =
-      spillLeaves(plain.back(), options.group, threads, space, *leaves);
-  out.nodes += leaves->count();
-  onLevel(count - 1);
-  std::unique_ptr<SpilledValues> referenceOf;
-  std::unique_ptr<ClassFile> pending;
-  for (int g = count - 2; g >= 0; --g) {
+// The spilling path from plain level `from` up (`from` = the leaves: from
+// the start; otherwise `carry` holds the levels below, `out` their files).
+void compactSpilling(int from, const std::vector<LevelSource>& plain,
+                     const CompactStageOptions& options, SpillSpace& space, SpillCarry carry,
+                     CompactedDag& out) {
+  const int count = int(plain.size());
+  const Interrupter& interrupter =
+      options.interrupter ? *options.interrupter : Interrupter::never();
+  const int threads = std::max(1, options.threads);
+  if (from == count - 1) {
+    carry.leaves = std::make_unique<RecordFile<uint64_t>>(space);
+    carry.map = spillLeaves(plain.back(), options.group, threads, space, *carry.leaves);
+    out.nodes += carry.leaves->count();
+    ++out.reductions;
+    if (options.onLevel) options.onLevel(count - 1);
+    --from;
+  }
+  for (int g = from; g >= 0; --g) {
     interrupter.check("while reducing the merged levels");
     auto folded = std::make_unique<ClassFile>(space);
-    map = spillInterior(plain[size_t(g)], options.group, std::move(map), threads, space, *folded);
+    carry.map = spillInterior(plain[size_t(g)], options.group, std::move(carry.map), threads, space,
+                              *folded);
     out.nodes += folded->count();
+    ++out.reductions;
     const int below = g + 1;
     CompactLevelFile file(options.levelPath(below));
     if (below + 1 == count) {
-      const std::unique_ptr<SpilledValues> ranks = storedRanks(leaves->count(), *folded, space);
-      referenceOf = writeSpilledLeaves(*leaves, *ranks, space, file);
-      out.levels[size_t(below)] = file.commit(leaves->count());
-      leaves.reset();
+      const std::unique_ptr<SpilledValues> ranks =
+          storedRanks(carry.leaves->count(), *folded, space);
+      carry.referenceOf = writeSpilledLeaves(*carry.leaves, *ranks, space, file);
+      out.levels[size_t(below)] = file.commit(carry.leaves->count());
+      carry.leaves.reset();
     } else {
-      const std::unique_ptr<SpilledValues> ranks = storedRanks(pending->count(), *folded, space);
-      referenceOf = encodeSpilled(*pending, *ranks, *referenceOf, options.group, 0, space, file);
-      out.levels[size_t(below)] = file.commit(pending->count());
+      const std::unique_ptr<SpilledValues> ranks =
+          storedRanks(carry.pending->count(), *folded, space);
+      carry.referenceOf =
+          encodeSpilled(*carry.pending, *ranks, *carry.referenceOf, options.group, 0, space, file);
+      out.levels[size_t(below)] = file.commit(carry.pending->count());
     }
-    pending = std::move(folded);
+    carry.pending = std::move(folded);
     malloc_trim(0);  // the level's sorts freed their buffers; the heap gives them back
-    onLevel(g);
+    if (options.onLevel) options.onLevel(g);
   }
   MapRecord root{}, extra{};
-  if (!pending || pending->count() != 1 || !map->next(root) || map->next(extra))
+  if (!carry.pending || carry.pending->count() != 1 || !carry.map->next(root) ||
+      carry.map->next(extra))
     throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
   CompactLevelFile file(options.levelPath(0));
   SpilledValues first(space);
   first.push({0, 0});
   first.finish();
-  encodeSpilled(*pending, first, *referenceOf, options.group, uint8_t(root.transform & ~kSymmetric),
-                space, file);
+  encodeSpilled(*carry.pending, first, *carry.referenceOf, options.group,
+                uint8_t(root.transform & ~kSymmetric), space, file);
   out.levels[0] = file.commit(1);
-  out.peakBytes = space.peak + kSpillFixedBytes;
-  return out;
+  out.peakBytes = std::max(out.peakBytes, space.peak + kSpillFixedBytes);
 }
+
 // At least what the in-memory path's vectors would hold at once while it
 // reduces plain level g, were every node of it its own class (classes are
 // fewer, never more), given what it holds of the levels below: the map
@@ -1099,41 +1188,89 @@ uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
   return most + (uint64_t{1} << 20);
 }
 
+// What the in-memory path holds between levels: handed to the spilling
+// path when the next level's bound does not fit, so no level is reduced twice.
+struct MemoryCarry {
+  ClassMap map;                       // of the level below
+  std::vector<uint64_t> leaves;       // the leaf classes, until the level above orders them
+  FoldedLevel pending;                // the reduced interior level below, not yet written
+  std::vector<uint64_t> referenceOf;  // by canonical index of the level under it: leaf or byte
+  uint64_t bytes() const {
+    return map.bytes() + leaves.size() * 8 + pending.bytes() + referenceOf.size() * 8;
+  }
+};
+
+// The in-memory carry as the spilling path's, each part freed once written
+// out: the level below `g` (the leaves when it is the last).
+SpillCarry handOver(MemoryCarry& held, bool belowIsLeaves, SpillSpace& space) {
+  SpillCarry carry;
+  carry.map = std::make_unique<SpilledMap>(space);
+  const ClassMap& map = held.map;
+  auto pushMap = [&](uint64_t at, uint32_t ordinal) {
+    const uint32_t k = map.node[ordinal];
+    carry.map->pushInOrder({at, map.stabilizer[k], k, map.transform[ordinal]});
+  };
+  if (belowIsLeaves) {
+    for (uint32_t i = 0; i < map.node.size(); ++i) pushMap(i, i);
+  } else {
+    uint32_t ordinal = 0;
+    map.starts.forEachStart([&](uint64_t word) { pushMap(word, ordinal++); });
+  }
+  carry.map->finish();
+  held.map = {};
+  if (belowIsLeaves) {
+    carry.leaves = std::make_unique<RecordFile<uint64_t>>(space);
+    for (uint64_t leaf : held.leaves) carry.leaves->push(leaf);
+    carry.leaves->finish();
+    freeVector(held.leaves);
+  } else {
+    carry.pending = std::make_unique<ClassFile>(space);
+    for (uint32_t i : held.pending.byRank) carry.pending->push(keyAt(held.pending.level, i));
+    carry.pending->finish();
+    held.pending = {};
+    carry.referenceOf = std::make_unique<SpilledValues>(space);
+    for (uint32_t k = 0; k < held.referenceOf.size(); ++k)
+      carry.referenceOf->pushInOrder({held.referenceOf[k], k});
+    carry.referenceOf->finish();
+    freeVector(held.referenceOf);
+  }
+  malloc_trim(0);  // what the in-memory path held is freed: the spilling path has it
+  return carry;
+}
+
 // The stage in memory, level by level while each level's bound fits the
-// limit; none as soon as one does not (the spilling path then starts over,
-// not calling onLevel for the first `reported` levels again).
-std::optional<CompactedDag> compactInMemory(const std::vector<LevelSource>& plain,
-                                            const CompactStageOptions& options, int& reported) {
+// limit. Returns -1 when done; otherwise the level it did not reduce, the
+// levels below it in `held` and `out` (the leaves' level: none reduced).
+int compactInMemory(const std::vector<LevelSource>& plain, const CompactStageOptions& options,
+                    MemoryCarry& held, CompactedDag& out) {
   const int count = int(plain.size());
   const Interrupter& interrupter =
       options.interrupter ? *options.interrupter : Interrupter::never();
   const int threads = std::max(1, options.threads);
-  CompactedDag out;
-  out.levels.resize(size_t(count));
-  ClassMap map;
-  uint64_t peak = 0;
+  ClassMap& map = held.map;
+  uint64_t& peak = out.peakBytes;
 
   // The leaves; they are written once the level above says their order.
-  if (41 * plain.back().nodes > options.memoryLimit) return std::nullopt;  // reduceLeaves' vectors
-  std::vector<uint64_t> leaves = reduceLeaves(plain.back(), options.group, threads, map, peak);
+  if (41 * plain.back().nodes > options.memoryLimit) return count - 1;  // reduceLeaves' vectors
+  std::vector<uint64_t>& leaves = held.leaves;
+  leaves = reduceLeaves(plain.back(), options.group, threads, map, peak);
   out.nodes += leaves.size();
-  std::vector<uint64_t> referenceOf;  // by canonical index of the level below: leaf or byte
-  FoldedLevel pending;                // the reduced level below, not yet written
+  ++out.reductions;
+  if (options.onLevel) options.onLevel(count - 1);
+  std::vector<uint64_t>& referenceOf = held.referenceOf;
+  FoldedLevel& pending = held.pending;
   for (int g = count - 2; g >= 0; --g) {
     const uint64_t bound =
         g + 2 == count
             ? levelBound(plain[size_t(g)], map.bytes(), leaves.size(), leaves.capacity() * 8, 0)
             : levelBound(plain[size_t(g)], map.bytes(), pending.level.nodeCount(), pending.bytes(),
                          referenceOf.capacity() * 8);
-    if (bound > options.memoryLimit) return std::nullopt;
-    if (g + 2 == count && options.onLevel) {
-      options.onLevel(count - 1);  // the leaves, once it is sure they stay in memory
-      ++reported;
-    }
+    if (bound > options.memoryLimit || g == options.spillAtLevel) return g;
     interrupter.check("while reducing the merged levels");
     FoldedLevel folded =
         reduceInterior(plain[size_t(g)], options.group, g + 2 == count, map, threads, peak);
     out.nodes += folded.level.nodeCount();
+    ++out.reductions;
     peak = std::max(peak, map.bytes() + folded.bytes() + pending.bytes() +
                               referenceOf.capacity() * 8 + leaves.capacity() * 8);
     if (peak > options.memoryLimit)
@@ -1164,7 +1301,6 @@ std::optional<CompactedDag> compactInMemory(const std::vector<LevelSource>& plai
     }
     pending = std::move(folded);
     if (options.onLevel) options.onLevel(g);
-    ++reported;
   }
   if (pending.level.nodeCount() != 1 || map.transform.size() != 1)
     throw Error(ErrorKind::Internal, "compact stage: the merged root level is not one node");
@@ -1173,8 +1309,7 @@ std::optional<CompactedDag> compactInMemory(const std::vector<LevelSource>& plai
   encodeCompactLevel(pending.level, options.group, uint8_t(map.transform[0] & ~kSymmetric), root,
                      referenceOf, [&](std::span<const uint8_t> piece) { file.write(piece); });
   out.levels[0] = file.commit(1);
-  out.peakBytes = peak;
-  return out;
+  return -1;
 }
 
 }  // namespace
@@ -1186,11 +1321,13 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
     throw Error(ErrorKind::Internal, "compact stage: the merge gave the wrong number of levels");
   // The stages before leave freed heap resident: handed back, it is not counted against --memory.
   malloc_trim(0);
-  int reported = 0;  // levels the in-memory path handed to onLevel
+  CompactedDag out;
+  out.levels.resize(size_t(count));
+  MemoryCarry held;
+  int from = count - 1;  // the first level not reduced
   if (!options.spill) {
-    std::optional<CompactedDag> out = compactInMemory(plain, options, reported);
-    if (out) return std::move(*out);
-    malloc_trim(0);  // what the in-memory path held is freed: the spilling path has it
+    from = compactInMemory(plain, options, held, out);
+    if (from < 0) return out;
   }
   if (options.memoryLimit < kSpillFixedBytes + 8 * kSpillLeastSortBytes || !options.spillPath)
     throw Error(ErrorKind::Limit,
@@ -1199,7 +1336,15 @@ CompactedDag compactMergedLevels(int depth, const std::vector<LevelSource>& plai
                     " MiB at least, more than the " + std::to_string(options.memoryLimit >> 20) +
                     " MiB --memory leaves it (3/4); give more --memory");
   if (options.beforeSpilling) options.beforeSpilling(spillDiskBound(plain));
-  return compactSpilling(depth, plain, options, reported);
+  SpillSpace space = spillSpaceOf(options);
+  SpillCarry carry;
+  if (from < count - 1) {
+    const uint64_t heldBytes = held.bytes();
+    carry = handOver(held, from + 2 == count, space);
+    out.peakBytes = std::max(out.peakBytes, heldBytes + space.peak);  // held until written out
+  }
+  compactSpilling(from, plain, options, space, std::move(carry), out);
+  return out;
 }
 
 }  // namespace svodag

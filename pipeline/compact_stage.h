@@ -39,6 +39,9 @@ struct CompactStageOptions {
   // stage spills (the build's free-space and --max-disk checks); none: not checked.
   std::function<void(uint64_t)> beforeSpilling;
   bool spill = false;  // spill whatever the limit (tests)
+  // Hand the levels reduced in memory to the spilling path before this
+  // level, as when its bound is past the limit (tests); -1: only then.
+  int spillAtLevel = -1;
   // What each sort holds before it writes a run when spilling; 0: a quarter
   // of what memoryLimit leaves the sorts. Tests set it small (many runs).
   uint64_t spillSortBytes = 0;
@@ -50,6 +53,9 @@ struct CompactedDag {
   std::vector<LevelSource> levels;  // root first, every level in a file
   uint64_t nodes = 0;               // reduced nodes in all levels
   uint64_t peakBytes = 0;           // the most the stage's own vectors held at once
+  // Levels reduced, in memory or spilling: each once (a level reduced in
+  // memory is handed on, not reduced again, when a later one spills).
+  int reductions = 0;
 };
 
 // `plain`: the merged levels of a depth-`depth` DAG, root first (MergedDag::levels()).

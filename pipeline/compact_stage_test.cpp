@@ -141,6 +141,8 @@ TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
 // the in-memory need (the least one merges its runs in rounds), and a clear
 // Limit error below what the spilling needs.
 // Depths 3 and 4: the root directly above the leaves, and one level between.
+// And spilling from each level on, the levels below it reduced in memory
+// and handed over: the same bytes, each level reduced once.
 TEST_F(CompactBuild, StageGivesTheInMemoryEncodingInMemoryAndSpilling) {
   for (int depth : {3, 4, 10}) expectStageBytes(depth);
 }
@@ -169,30 +171,45 @@ void CompactBuild::expectStageBytes(int depth) {
     options.levelPath = [&](int g) { return scratch("stage-level-" + std::to_string(g)); };
     options.spillPath = [&](const std::string& name) { return scratch("stage-" + name); };
     const CompactedDag inMemory = compactMergedLevels(dag.depth, plain, options);
+    auto expectBytes = [&](const std::string& how) {
+      std::vector<int> reported;  // each level once, from the leaves up (the crash points)
+      options.onLevel = [&](int g) { reported.push_back(g); };
+      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+      std::vector<int> levels(size_t(dag.depth - 1));
+      std::iota(levels.rbegin(), levels.rend(), 0);
+      EXPECT_EQ(reported, levels) << how;
+      EXPECT_EQ(compacted.reductions, dag.depth - 1) << how << ": a level reduced twice";
+      EXPECT_LE(compacted.peakBytes, options.memoryLimit) << how;
+      EXPECT_EQ(compacted.nodes, inMemory.nodes) << how;
+      ASSERT_EQ(compacted.levels.size(), expected.levels.size());
+      for (size_t l = 0; l < expected.levels.size(); ++l) {
+        const auto bytes = bytesOf(compacted.levels[l].file);
+        EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
+            << "depth " << depth << ", level " << l << ", group " << groupSize(group) << ", "
+            << how;
+        EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
+      }
+    };
     // In memory; spilling at the least limit that allows it; spilling in
     // runs of 64 KiB, merged two at a time in rounds.
     for (const uint64_t sortBytes : {uint64_t{1}, uint64_t{0}, uint64_t{64} << 10}) {
       options.spill = sortBytes != 1;
       options.spillSortBytes = sortBytes == 1 ? 0 : sortBytes;
       options.memoryLimit = options.spill ? uint64_t{16} << 20 : UINT64_MAX;
-      std::vector<int> reported;  // each level once, from the leaves up (the crash points)
-      options.onLevel = [&](int g) { reported.push_back(g); };
-      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
-      std::vector<int> levels(size_t(dag.depth - 1));
-      std::iota(levels.rbegin(), levels.rend(), 0);
-      EXPECT_EQ(reported, levels);
-      EXPECT_LE(compacted.peakBytes, options.memoryLimit);
-      EXPECT_EQ(compacted.nodes, inMemory.nodes);
-      const uint64_t limit = options.memoryLimit;
-      ASSERT_EQ(compacted.levels.size(), expected.levels.size());
-      for (size_t l = 0; l < expected.levels.size(); ++l) {
-        const auto bytes = bytesOf(compacted.levels[l].file);
-        EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
-            << "depth " << depth << ", level " << l << ", group " << groupSize(group) << ", limit "
-            << limit;
-        EXPECT_EQ(compacted.levels[l].nodes, expected.nodes[l]);
-      }
+      expectBytes("limit " + std::to_string(options.memoryLimit) + ", sort bytes " +
+                  std::to_string(sortBytes));
     }
+    // The levels below g reduced in memory, then spilling from g on: the
+    // spilling path takes them over (the leaves waiting for their order, or
+    // an interior level and the references below it).
+    options.spill = false;
+    options.memoryLimit = uint64_t{16} << 20;
+    for (int g = dag.depth - 3; g >= 0; --g) {
+      options.spillAtLevel = g;
+      options.spillSortBytes = 0;
+      expectBytes("spilling from level " + std::to_string(g));
+    }
+    options.spillAtLevel = -1;
     options.memoryLimit = inMemory.peakBytes / 2;  // below the in-memory need, and 16 MiB
     options.spill = false;
     options.spillSortBytes = 0;
