@@ -6,7 +6,13 @@
 #   bench/compact/build_time.sh [BUILD_DIR] [DEPTHS...]      (default: build 12 14)
 # MESHES="A B" replaces the meshes (default: data/bunny.ply and
 # ../shared/data/armadillo.off); ROUNDS=N builds each N times in turns and
-# keeps each encoding's least CPU time (default 1).
+# keeps each encoding's least CPU time (default 1); THREADS=N passes
+# --threads N (default: the build's own).
+# BASE=DIR adds a baseline: DIR holds another svodag and its libraries
+# (copied out of a build: libsvodag_*.so beside the binary, loaded through
+# LD_LIBRARY_PATH, which comes before the binary's RUNPATH), whose compact
+# build runs in the same turns ("compact (base)"), its bytes checked
+# against this build's.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 top=$(cd "$here/../.." && pwd)
@@ -17,9 +23,18 @@ svodag="$build/apps/svodag"
 [ -x "$svodag" ] || { echo "build_time.sh: $svodag is missing; build first (ninja svodag)" >&2; exit 1; }
 read -r -a meshes <<<"${MESHES:-$top/data/bunny.ply $top/../shared/data/armadillo.off}"
 rounds=${ROUNDS:-1}
+threads=()
+[ -z "${THREADS:-}" ] || threads=(--threads "$THREADS")
+kinds=(plain compact)
+if [ -n "${BASE:-}" ]; then
+  [ -x "$BASE/svodag" ] || { echo "build_time.sh: $BASE/svodag is missing" >&2; exit 1; }
+  kinds=(plain base compact)
+fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
+echo "load average at the start: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo
 echo "| mesh | grid | encoding | CPU s | wall s | peak RSS MB | bytes | CPU ÷ plain | wall ÷ plain |"
 echo "|---|---|---|---:|---:|---:|---:|---:|---:|"
 for mesh in "${meshes[@]}"; do
@@ -27,26 +42,40 @@ for mesh in "${meshes[@]}"; do
   for depth in "${depths[@]}"; do
     declare -A cpu=() wall=() rss=() bytes=()
     for ((round = 0; round < rounds; round++)); do
-      for encoding in plain compact; do
-        out="$work/$name-$depth-$encoding.svdag"
+      for kind in "${kinds[@]}"; do
+        out="$work/$name-$depth-$kind.svdag"
         rm -f "$out"
-        /usr/bin/time -f "%U %S %e %M" -o "$work/time" "$svodag" build "$mesh" -o "$out" \
-          --depth "$depth" --encoding "$encoding" --progress none 2>"$work/log" ||
-          { cat "$work/log" >&2; exit 1; }
+        run=("$svodag") env=()
+        encoding=$kind
+        if [ "$kind" = base ]; then
+          run=("$BASE/svodag") env=("LD_LIBRARY_PATH=$BASE") encoding=compact
+        fi
+        env "${env[@]}" /usr/bin/time -f "%U %S %e %M" -o "$work/time" "${run[@]}" build "$mesh" \
+          -o "$out" --depth "$depth" --encoding "$encoding" --progress none "${threads[@]}" \
+          2>"$work/log" || { cat "$work/log" >&2; exit 1; }
         read -r user sys elapsed kb <"$work/time"
         c=$(python3 -c "print(f'{$user + $sys:.2f}')")
-        if [ -z "${cpu[$encoding]:-}" ] || python3 -c "import sys; sys.exit(not $c < ${cpu[$encoding]})"; then
-          cpu[$encoding]=$c wall[$encoding]=$elapsed rss[$encoding]=$((kb / 1024))
+        if [ -z "${cpu[$kind]:-}" ] || python3 -c "import sys; sys.exit(not $c < ${cpu[$kind]})"; then
+          cpu[$kind]=$c wall[$kind]=$elapsed rss[$kind]=$((kb / 1024))
         fi
-        bytes[$encoding]=$(stat -c %s "$out")
-        rm -f "$out"
+        bytes[$kind]=$(stat -c %s "$out")
+        if [ "$kind" = compact ] && [ -e "$work/$name-$depth-base.svdag" ]; then
+          cmp -s "$out" "$work/$name-$depth-base.svdag" ||
+            { echo "build_time.sh: $name at depth $depth: the compact bytes differ from BASE's" >&2; exit 1; }
+          rm -f "$work/$name-$depth-base.svdag"
+        fi
+        [ "$kind" = base ] || rm -f "$out"
       done
     done
-    for encoding in plain compact; do
-      ratio=$(python3 -c "print(f'{${cpu[$encoding]} / ${cpu[plain]}:.2f}')")
-      wratio=$(python3 -c "print(f'{${wall[$encoding]} / ${wall[plain]}:.2f}')")
-      echo "| $name | $((1 << depth))³ | $encoding | ${cpu[$encoding]} | ${wall[$encoding]} | ${rss[$encoding]} | ${bytes[$encoding]} | $ratio | $wratio |"
+    for kind in "${kinds[@]}"; do
+      ratio=$(python3 -c "print(f'{${cpu[$kind]} / ${cpu[plain]}:.2f}')")
+      wratio=$(python3 -c "print(f'{${wall[$kind]} / ${wall[plain]}:.2f}')")
+      label=$kind
+      [ "$kind" = base ] && label="compact (base)"
+      echo "| $name | $((1 << depth))³ | $label | ${cpu[$kind]} | ${wall[$kind]} | ${rss[$kind]} | ${bytes[$kind]} | $ratio | $wratio |"
     done
     unset cpu wall rss bytes
   done
 done
+echo
+echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
