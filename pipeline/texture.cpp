@@ -48,7 +48,7 @@ uint64_t Texture::bytes() const {
 namespace {
 
 // The texel index of coordinate t (in texels, centres at i + 1/2) under a wrap mode.
-int wrapTexel(int64_t i, int size, WrapMode mode) {
+[[gnu::always_inline]] inline int wrapTexel(int64_t i, int size, WrapMode mode) {
   if (i >= 0 && i < size) return int(i);  // what every mode gives inside, without a division
   switch (mode) {
     case WrapMode::Clamp:
@@ -65,7 +65,9 @@ int wrapTexel(int64_t i, int size, WrapMode mode) {
 
 }  // namespace
 
-LinearRgb Texture::bilinear(const Level& level, double u, double v) const {
+// Inlined into sample (and so built for its targets).
+[[gnu::always_inline]] inline LinearRgb Texture::bilinear(const Level& level, double u,
+                                                          double v) const {
   // Far coordinates are reduced first: the texel arithmetic stays exact in int64.
   auto reduce = [](double t, WrapMode mode) {
     if (mode == WrapMode::Clamp) return std::clamp(t, -1.0, 2.0);
@@ -89,7 +91,11 @@ LinearRgb Texture::bilinear(const Level& level, double u, double v) const {
   return out;
 }
 
-LinearRgb Texture::sample(double u, double v, double level) const {
+// Two builds, picked when the library loads: x86-64-v2 rounds (floor) in one
+// instruction where the baseline calls libm; no fused multiply-add, so every
+// number is the baseline's.
+__attribute__((target_clones("default", "arch=x86-64-v2"))) LinearRgb Texture::sample(
+    double u, double v, double level) const {
   level = std::clamp(level, 0.0, double(levels_.size() - 1));
   const int lo = int(std::floor(level));
   const double t = level - lo;

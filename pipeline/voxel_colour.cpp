@@ -55,10 +55,25 @@ void ColourSums::addPending() {
     if (pending.sum) addTo(*pending.sum, pending.piece), pending.sum = nullptr;
 }
 
-const ColourSums::IndexedBrick* ColourSums::search(uint64_t brick) const {
+const ColourSums::IndexedBrick* ColourSums::search(uint64_t brick) {
+  // Galloping from the last brick found: the walk goes about in key order, so
+  // the next brick searched is near it (each is searched about once a tile).
+  const auto below = [this, brick](size_t i) { return bricks_[i].brick < brick; };
+  const size_t n = bricks_.size(), from = std::min(lastFound_, n);
+  size_t lo = 0, hi = from;  // the first brick not below `brick` is in [lo, hi]
+  if (from < n && below(from)) {
+    size_t step = 1;
+    for (lo = from + 1; lo + step <= n && below(lo + step - 1); step *= 2) lo += step;
+    hi = std::min(n, lo + step - 1);
+  } else {
+    size_t step = 1;
+    for (; hi >= step && !below(hi - step); step *= 2) hi -= step;
+    lo = hi >= step ? hi - step + 1 : 0;
+  }
   const auto at =
-      std::lower_bound(bricks_.begin(), bricks_.end(), brick,
+      std::lower_bound(bricks_.begin() + ptrdiff_t(lo), bricks_.begin() + ptrdiff_t(hi), brick,
                        [](const IndexedBrick& b, uint64_t key) { return b.brick < key; });
+  lastFound_ = size_t(at - bricks_.begin());
   return at != bricks_.end() && at->brick == brick ? &*at : nullptr;
 }
 

@@ -102,7 +102,9 @@ class ColourSums {
   // Adds a piece of `weight` (ColourSum's units) and colour `rgb` (1/65535) to a voxel.
   // The dense sum is fetched ahead: a piece is added kPending pieces later,
   // when its cache line has come (the walk meets the sums out of their order).
-  void add(uint64_t voxelKey, uint64_t weight, const std::array<uint64_t, 3>& rgbOfPiece) {
+  // Always inlined: in the shared library an inline member not inlined is a PLT call.
+  [[gnu::always_inline]] void add(uint64_t voxelKey, uint64_t weight,
+                                  const std::array<uint64_t, 3>& rgbOfPiece) {
     Slot* sum = find(voxelKey);
     if (!sum) return addStray(voxelKey, weight, rgbOfPiece);
     __builtin_prefetch(sum, 1);
@@ -151,7 +153,7 @@ class ColourSums {
   void addPending();
 
   // The voxel's dense sum, or null where it is not a voxel of the index.
-  Slot* find(uint64_t voxelKey) {
+  [[gnu::always_inline]] Slot* find(uint64_t voxelKey) {
     const uint64_t brick = brickKeyOfVoxel(voxelKey);
     RecentBrick& recent = recent_[brick & (kRecentBricks - 1)];
     if (recent.brick != brick) recent = {brick, search(brick)};
@@ -169,7 +171,7 @@ class ColourSums {
     x = (x + (x >> 4)) & 0x0f0f0f0f0f0f0f0fULL;
     return size_t((x * 0x0101010101010101ULL) >> 56);
   }
-  [[gnu::noinline]] const IndexedBrick* search(uint64_t brick) const;
+  [[gnu::noinline]] const IndexedBrick* search(uint64_t brick);
   [[gnu::noinline]] void addStray(uint64_t voxelKey, uint64_t weight,
                                   const std::array<uint64_t, 3>& rgbOfPiece);
   // Sorts the strays by key and sums those of one voxel.
@@ -180,6 +182,7 @@ class ColourSums {
   std::vector<IndexedBrick> bricks_;  // sorted by key
   std::vector<Slot> dense_;           // one per voxel of bricks_, in key order
   std::array<RecentBrick, kRecentBricks> recent_{};
+  size_t lastFound_ = 0;  // where `search` starts: the index of its last answer
   std::array<Pending, kPending> pending_{};
   size_t pendingNext_ = 0;
   std::vector<ColourSum> strays_;

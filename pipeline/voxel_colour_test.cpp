@@ -7,6 +7,7 @@
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
+#include <bit>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -381,6 +382,19 @@ TEST(VoxelColour, ColourSumsBeyondTheMemoryShareThrow) {
       MemoryShareExceeded);
 }
 
+// Adds a random piece to `sums` and the same to `expected`, summed by key.
+template <class Random>
+void addRandomPiece(ColourSums& sums, std::map<uint64_t, ColourSum>& expected, uint64_t key,
+                    Random& random) {
+  const uint64_t weight = random() % 1000 + 1;
+  const std::array<uint64_t, 3> rgb = {random() % 65536, random() % 65536, random() % 65536};
+  sums.add(key, weight, rgb);
+  ColourSum& e = expected[key];
+  e.key = key;
+  e.weight += weight;
+  for (int k = 0; k < 3; ++k) e.rgb[k] += weight * rgb[size_t(k)];
+}
+
 TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
   // Two bricks of voxels; pieces in random order to voxels, to a cell of
   // neither brick and to a cell of a brick outside its mask (strays), some
@@ -396,15 +410,7 @@ TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
   std::mt19937 random(3);
   std::map<uint64_t, ColourSum> expected;
   ColourSums sums(8);
-  auto addPiece = [&](uint64_t key) {
-    const uint64_t weight = random() % 1000 + 1;
-    const std::array<uint64_t, 3> rgb = {random() % 65536, random() % 65536, random() % 65536};
-    sums.add(key, weight, rgb);
-    ColourSum& e = expected[key];
-    e.key = key;
-    e.weight += weight;
-    for (int k = 0; k < 3; ++k) e.rgb[k] += weight * rgb[size_t(k)];
-  };
+  auto addPiece = [&](uint64_t key) { addRandomPiece(sums, expected, key, random); };
   addPiece(keys[0]);
   addPiece(keys.back());
   sums.index(bricks);
@@ -416,6 +422,43 @@ TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
   for (const auto& [key, sum] : expected) want.push_back(sum);
   EXPECT_EQ(sums.takeSorted(), want);
   EXPECT_TRUE(sums.takeSorted().empty());
+}
+
+TEST(VoxelColour, EveryPieceFindsItsBrickAmongManyInAnyOrder) {
+  // 3000 bricks (far more than the cache of recent bricks: most adds search)
+  // with gaps between them; pieces to their voxels in random order, in sweeps
+  // up and down the keys and in jumps between the ends: each finds its dense
+  // sum (no stray: the bytes of the dense sums only); then pieces to every
+  // cell between too: the same sums as summed by key.
+  std::mt19937_64 random(11);
+  std::vector<Brick> bricks;
+  uint64_t brickKey = 0;
+  size_t voxels = 0;
+  for (int i = 0; i < 3000; ++i) {
+    brickKey += 1 + random() % 5;
+    bricks.push_back({brickKey, random() | 1});
+    voxels += size_t(std::popcount(bricks.back().mask));
+  }
+  std::vector<uint64_t> keys;  // the voxels'
+  for (const Brick& b : bricks)
+    for (int bit = 0; bit < 64; ++bit)
+      if (b.mask >> bit & 1) keys.push_back(b.key << 6 | uint64_t(bit));
+  std::map<uint64_t, ColourSum> expected;
+  ColourSums sums(12);
+  sums.index(bricks);
+  auto addPiece = [&](uint64_t key) { addRandomPiece(sums, expected, key, random); };
+  for (int i = 0; i < 20000; ++i) addPiece(keys[random() % keys.size()]);
+  for (size_t i = 0; i < keys.size(); i += 1 + random() % 200) addPiece(keys[i]);
+  for (size_t i = keys.size(); i-- > 0;) {
+    addPiece(keys[i]);
+    i -= std::min<size_t>(i, random() % 200);
+  }
+  for (int i = 0; i < 2000; ++i) addPiece(i % 2 ? keys.front() : keys.back());
+  EXPECT_EQ(sums.bytes(), 32 * voxels + 24 * bricks.size());
+  for (int i = 0; i < 20000; ++i) addPiece(random() % ((brickKey + 2) << 6));
+  std::vector<ColourSum> want;
+  for (const auto& [key, sum] : expected) want.push_back(sum);
+  EXPECT_EQ(sums.takeSorted(), want);
 }
 
 TEST(VoxelColour, SolidFillRefusesColour) {

@@ -591,7 +591,7 @@ void measure(const Polygon2& poly, double originA, double originB, double& area,
 
 // The fraction of a unit square on which p u + q w (u, w in [0, 1], p >= q >= 0)
 // is at most x: the distribution of a plane's height over a column.
-double squareBelow(double x, double p, double q) {
+[[gnu::always_inline]] inline double squareBelow(double x, double p, double q) {
   if (x <= 0) return 0;
   if (x >= p + q) return 1;
   if (q == 0) return x / p;
@@ -611,7 +611,11 @@ uint64_t colourWeight(double area) { return uint64_t(int64_t(area / kColourAreaU
 // it is computed"): one colour per column where the triangle lies over it,
 // split among the column's cells by the area the plane has in each. Every
 // number depends only on the triangle and the cell, not on the window.
-void Voxelizer::colourTriangle(const Vec3 v[3], const SurfaceColour& colour) {
+// Two builds, picked when the library loads: x86-64-v2 rounds (ceil, floor)
+// in one instruction where the baseline calls libm, and counts a brick's bits
+// with popcnt; it has no fused multiply-add, so every number is the baseline's.
+__attribute__((target_clones("default", "arch=x86-64-v2"))) void Voxelizer::colourTriangle(
+    const Vec3 v[3], const SurfaceColour& colour) {
   const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
   if (loop.empty()) return;
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
