@@ -111,7 +111,7 @@ struct ColourLevelSource {
   uint64_t cells = 0;
   // Or the level's data section (kind 8) as a reader validated it, copied as
   // is (`svodag convert`): its encoding and error must be the write's.
-  std::span<const uint8_t> coded;
+  std::span<const uint8_t> coded = {};
 };
 
 // Writes a .svdag atomically from levels that the caller vouches are a
@@ -131,7 +131,7 @@ struct WriteOptions {
   // Empty, or depth + 1 levels of colours: written as the colour attribute
   // (docs/format.md, section 16) with each channel within `colourMaxError`
   // of these values (0: lossless).
-  std::vector<ColourLevelSource> colourLevels;
+  std::vector<ColourLevelSource> colourLevels = {};
   int colourMaxError = 0;
 };
 uint64_t writeSvdagLevels(const std::string& path, int depth,

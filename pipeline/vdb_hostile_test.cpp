@@ -349,9 +349,10 @@ TEST(VdbHostile, CorruptColouredFilesAreTheFilesFault) {
       EXPECT_EQ(std::string(e.what()).rfind(mutant + ": ", 0), 0u) << i << ": " << e.what();
       // Said at the first read past the end: OpenVDB took such a read's
       // garbage as a size, and an 87 KB cut took 18 s and 9 GB to fail.
-      if (cut)
+      if (cut) {
         EXPECT_NE(std::string(e.what()).find("it ends before its grids do"), std::string::npos)
             << i << ": " << e.what();
+      }
     }
   }
   EXPECT_GT(refused, 15);

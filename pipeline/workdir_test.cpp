@@ -72,7 +72,7 @@ TEST_F(WorkDirTest, TheLockRefusesASecondBuildButSharesBetweenShards) {
 
 TEST_F(WorkDirTest, ShardJournalsAreListedAndOthersAreNot) {
   const WorkDir work(root_);
-  for (const std::string& name :
+  for (const char* name :
        {"journal.shard-1-of-2", "journal.shard-0-of-2", "journal.shard-x-of-2",
         "journal.shard-1-of-", "journal.shard-1-of-2.lock", "journal.shard-1-of-2.tmp-host-1"})
     std::ofstream(root_ + "/" + name) << "";

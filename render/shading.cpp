@@ -55,7 +55,7 @@ void symmetricEigen(std::array<std::array<double, 3>, 3> m, std::array<double, 3
   for (int sweep = 0; sweep < 16; ++sweep) {
     const double off = std::abs(m[0][1]) + std::abs(m[0][2]) + std::abs(m[1][2]);
     if (off == 0) break;
-    for (const auto [p, q] : {std::pair{0, 1}, std::pair{0, 2}, std::pair{1, 2}}) {
+    for (const auto& [p, q] : {std::pair{0, 1}, std::pair{0, 2}, std::pair{1, 2}}) {
       if (m[p][q] == 0) continue;
       const double theta = (m[q][q] - m[p][p]) / (2 * m[p][q]);
       const double t = (theta >= 0 ? 1 : -1) / (std::abs(theta) + std::sqrt(theta * theta + 1));

@@ -61,8 +61,9 @@ TEST(DracoReader, AColourAttributeColoursTheTriangles) {
   ASSERT_TRUE(stream->colours());
   const SurfaceColour& c = stream->colours()->at(0);
   for (int k = 0; k < 3; ++k)
-    if (part[0].v[size_t(k)] == Point3{1, 0, 0})
+    if (part[0].v[size_t(k)] == Point3{1, 0, 0}) {
       EXPECT_EQ(c.corner[size_t(k)], (LinearRgb{0, srgb8ToLinear(128), 0}));
+    }
   auto plain = openTriangleStream(drc);
   ASSERT_EQ(plain->next(part, 8), 1u);
   EXPECT_FALSE(plain->colours());

@@ -177,8 +177,9 @@ TEST(GltfReader, DracoCompressedPrimitivesDecodeWithTheirColours) {
   ASSERT_EQ(colours.size(), 1u);
   // Whatever order Draco gives the corners, each keeps its colour: red at the origin.
   for (int k = 0; k < 3; ++k)
-    if (triangles[0].v[size_t(k)] == Point3{0, 0, 0})
+    if (triangles[0].v[size_t(k)] == Point3{0, 0, 0}) {
       EXPECT_EQ(colours[0].corner[size_t(k)], (LinearRgb{1, 0, 0}));
+    }
   // What Draco's encoder writes (its Box_Draco.glb): an indices accessor without a buffer view,
   // which tinygltf 2.8 refuses alone.
   std::string indexed = gltf;

@@ -102,7 +102,7 @@ namespace svodag {
 using namespace test;
 
 TEST(ObjReader, LoneCrAndCrLfLineEndsRead) {
-  for (const std::string& end : {"\r", "\r\n"}) {
+  for (const std::string end : {"\r", "\r\n"}) {
     const std::string path = writeFile("line-ends.obj", withLineEnds(kObj, end));
     EXPECT_EQ(flat(streamAll(path)), flat(referenceTriangles())) << (end == "\r" ? "CR" : "CRLF");
     EXPECT_EQ(flat(trianglesOf(readMesh(path))), flat(referenceTriangles()));

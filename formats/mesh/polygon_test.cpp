@@ -185,8 +185,9 @@ TEST(Polygon, NonPlanarPolygonsAreFlaggedAndKeepTheirWholeOutline) {
   for (uint32_t k = 0; k < raised.size(); ++k)
     EXPECT_EQ((edges[std::minmax(k, (k + 1) % 5)]), 1) << k;
   for (const auto& [edge, uses] : edges)
-    if (edge.second - edge.first != 1 && edge != std::pair<uint32_t, uint32_t>{0, 4})
+    if (edge.second - edge.first != 1 && edge != std::pair<uint32_t, uint32_t>{0, 4}) {
       EXPECT_EQ(uses, 2) << edge.first << "-" << edge.second;
+    }
 }
 
 TEST(Polygon, SelfIntersectingOutlinesEndWithoutHanging) {

@@ -52,7 +52,7 @@ struct TextureRef {
   WrapMode wrapU = WrapMode::Repeat, wrapV = WrapMode::Repeat;
   // Texels the mesh's reader decoded itself (glTF's images, by tinygltf):
   // linear RGB floats, rows top first, width * height * 3; null: read `path`.
-  std::shared_ptr<const std::vector<float>> decoded;
+  std::shared_ptr<const std::vector<float>> decoded = {};
   int width = 0, height = 0;
 };
 

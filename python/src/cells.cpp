@@ -163,8 +163,10 @@ class CellCounter {
       }
       return uint64_t(std::popcount(uint64_t(node) & inside));
     }
-    const PartKey key{uint64_t(node), part.lo[0], part.lo[1], part.lo[2],
-                      part.hi[0],     part.hi[1], part.hi[2]};
+    // The corners are within the node's cells (0 .. size), never negative.
+    const PartKey key{uint64_t(node),       uint64_t(part.lo[0]), uint64_t(part.lo[1]),
+                      uint64_t(part.lo[2]), uint64_t(part.hi[0]), uint64_t(part.hi[1]),
+                      uint64_t(part.hi[2])};
     if (auto it = part_[size_t(l)].find(key); it != part_[size_t(l)].end()) return it->second;
     const uint32_t mask = tree_.mask(l, node);
     const int64_t half = size / 2;
