@@ -21,6 +21,9 @@ target_link_libraries(trace_bench PRIVATE svodag::image svodag::render svodag::p
 # The compact encoding against SymVox: bench/compact/run.sh.
 add_executable(compact_bench compact/compact_bench.cpp)
 target_link_libraries(compact_bench PRIVATE svodag::formats nlohmann_json::nlohmann_json)
+# SymVox's .ssvdag bytes modelled from a file of the 8 reflections, out of core.
+add_executable(ssvdag_model compact/ssvdag_model.cpp)
+target_link_libraries(ssvdag_model PRIVATE svodag::formats)
 
 # The compact encodings traced in place against the plain DAG: docs/compact.md.
 add_executable(compact_trace_bench compact/compact_trace_bench.cpp)

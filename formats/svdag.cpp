@@ -232,14 +232,7 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
     throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
   // The prefix validator over the whole file, entry by entry and section by section.
   SvdagPrefix prefix(bytes.first(std::min(bytes.size(), sizeof(FileHeader))), bytes.size(), name);
-  prefix.readTable(bytes.subspan(kTableOffset, prefix.tableEnd() - kTableOffset));
-  std::vector<std::span<const uint8_t>> sections;
-  for (int i = 0; i < prefix.sectionCount(); ++i) {
-    prefix.checkEntry(i);
-    const uint64_t from = prefix.previousEnd(i);
-    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
-  }
-  prefix.checkEnd();
+  const std::vector<std::span<const uint8_t>> sections = checkSections(prefix, bytes);
   std::vector<std::span<const uint8_t>> levels;
   for (int l = 0; l < prefix.levelCount(); ++l)
     levels.push_back(sections[size_t(prefix.levelEntry(l))]);

@@ -416,4 +416,17 @@ std::optional<SymDag> SvdagPrefix::checkWhole() {
   return reduced;
 }
 
+std::vector<std::span<const uint8_t>> checkSections(SvdagPrefix& prefix,
+                                                    std::span<const uint8_t> file) {
+  prefix.readTable(file.subspan(svdag::kTableOffset, prefix.tableEnd() - svdag::kTableOffset));
+  std::vector<std::span<const uint8_t>> sections;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    prefix.checkEntry(i);
+    const uint64_t from = prefix.previousEnd(i);
+    sections.push_back(prefix.checkSection(i, file.subspan(from, prefix.sectionEnd(i) - from)));
+  }
+  prefix.checkEnd();
+  return sections;
+}
+
 }  // namespace svodag

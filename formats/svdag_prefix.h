@@ -123,4 +123,10 @@ class SvdagPrefix {
   std::vector<uint64_t> starts_;
 };
 
+// Steps 1-19 over a whole file in memory (`file`, 8-byte aligned), for a
+// `prefix` made of its first bytes: the table, each entry and its section,
+// nothing after the last. Returns the sections' bytes, by table entry.
+std::vector<std::span<const uint8_t>> checkSections(SvdagPrefix& prefix,
+                                                    std::span<const uint8_t> file);
+
 }  // namespace svodag
