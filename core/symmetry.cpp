@@ -227,7 +227,6 @@ void setTransformAndStabilizer(uint64_t least, ClassOf<Key>& out) {
 
 template <class Key, class Image>
 ClassOf<Key> classOf(uint64_t candidates, Image image) {
-  const Tables& tab = tables();
   ClassOf<Key> out;
   uint64_t least = 0;  // transforms giving the representative
   for (uint64_t c = candidates; c; c &= c - 1) {
