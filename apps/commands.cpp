@@ -12,6 +12,7 @@
 #include <new>
 
 #include "core/error.h"
+#include "core/io_error.h"
 
 namespace svodag {
 
@@ -130,11 +131,20 @@ std::optional<int> parseCommandLine(CLI::App& app, int argc, char** argv) {
 
 void ignoreFileSizeSignal() { ::signal(SIGXFSZ, SIG_IGN); }
 
+std::string failureReport(const Error& e) {
+  std::string report = "svodag: error: ";
+  for (const char* c = e.what(); *c; ++c)
+    report += *c == '\n' ? "\\n" : *c == '\r' ? "\\r" : std::string(1, *c);
+  report += '\n';
+  if (diskFull(e)) report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';
+  return report;
+}
+
 int reportFailure() {
   try {
     throw;
   } catch (const Error& e) {
-    std::fprintf(stderr, "svodag: error: %s\n", e.what());
+    std::fputs(failureReport(e).c_str(), stderr);
     return static_cast<int>(e.kind());
   } catch (const std::bad_alloc&) {
     std::fprintf(stderr, "svodag: error: out of memory\n");

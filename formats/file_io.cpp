@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/io_error.h"
 
 namespace svodag {
 
@@ -23,7 +24,7 @@ void throwIoError(const std::string& where, const std::string& action, int err,
                   std::string_view whenDiskFull) {
   std::string message = where + ": " + action + ": " + std::strerror(err);
   if (err == ENOSPC && !whenDiskFull.empty()) message += " (" + std::string(whenDiskFull) + ")";
-  throw Error(ErrorKind::Io, message);
+  throw IoError(message, err);
 }
 
 namespace {

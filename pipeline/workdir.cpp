@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/io_error.h"
 #include "formats/file_io.h"
 
 namespace svodag {
@@ -41,7 +42,8 @@ std::string WorkDir::created(std::string root) {
     std::error_code error;
     fs::create_directories(folder, error);
     if (error)
-      throw Error(ErrorKind::Io, folder + ": cannot create the work directory: " + error.message());
+      throw IoError(folder + ": cannot create the work directory: " + error.message(),
+                    error.value());
   }
   return root;
 }
@@ -147,7 +149,8 @@ void WorkDir::removeArtifacts() const {
 void WorkDir::clearLevels() const {
   std::error_code error;
   fs::create_directories(levelsFolder(), error);
-  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot create: " + error.message());
+  if (error)
+    throw IoError(levelsFolder() + ": cannot create: " + error.message(), error.value());
   std::vector<fs::path> stale;
   for (const auto& entry : fs::directory_iterator(levelsFolder(), error)) {
     const std::string name = entry.path().filename().string();

@@ -22,6 +22,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "core/io_error.h"
 #include "service/paths.h"
 
 namespace svodag::service {
@@ -191,13 +192,9 @@ std::string errorForClients(const std::string& text, const std::string& root,
 
 }  // namespace
 
-bool failedForLackOfDisk(int exitCode, const std::string& error) {
-  // The build's messages for a full disk: a write's strerror (formats/file_io.cpp's
-  // throwIoError) or the free-space check before a stage (pipeline/build_checks.cpp).
+bool failedForLackOfDisk(int exitCode, const std::string& lastLine) {
   return exitCode == int(ErrorKind::Io) &&
-         (error.find(std::strerror(ENOSPC)) != std::string::npos ||
-          error.find(std::strerror(EDQUOT)) != std::string::npos ||
-          error.find(" bytes left on the file system of ") != std::string::npos);
+         lastLine == std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull);
 }
 
 std::string uploadOf(const BuildRequest& r) {
@@ -576,11 +573,11 @@ void JobRunner::run(const std::string& id) {
     }
     std::string error;
     int exitCode = 0;
-    bool cancelled = false;
+    bool cancelled = false, shortOfDisk = false;
     // The work directory is locked by a build of a server that just died
     // until the kernel has reaped it: try again for a while.
     for (int attempt = 0;; ++attempt) {
-      exec(id, *job, error, exitCode, cancelled);
+      exec(id, *job, error, exitCode, shortOfDisk, cancelled);
       if (cancelled || exitCode != int(ErrorKind::Busy) || attempt >= 20) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
@@ -590,7 +587,7 @@ void JobRunner::run(const std::string& id) {
     }
     // A build that finished before the cancel reached it is done.
     if (cancelled && exitCode != 0) return finish(id, job->request, JobState::Cancelled, "");
-    if (failedForLackOfDisk(exitCode, error)) return waitForDisk(id, job->request, error);
+    if (shortOfDisk) return waitForDisk(id, job->request, error);
     if (exitCode != 0)
       return finish(
           id, job->request, JobState::Failed,
@@ -607,7 +604,7 @@ void JobRunner::run(const std::string& id) {
 }
 
 void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
-                     bool& cancelled) {
+                     bool& shortOfDisk, bool& cancelled) {
   const BuildRequest& r = job.request;
   std::vector<std::string> args = {config_.svodagBinary,
                                    "build",
@@ -687,8 +684,8 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
       terminate(pid);
   }
   // The progress lines (JSON) update the job; any other line is kept as
-  // the error text.
-  std::string buffer, lastError;
+  // the error text, but for the failure-kind line (failedForLackOfDisk).
+  std::string buffer, lastError, lastLine;
   // Past the time limit the build is killed; its pipe then ends.
   const bool timedOut = readChildOutput(
       pipeFds[0], pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
@@ -700,7 +697,9 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
           buffer.erase(0, newline + 1);
           const auto j = nlohmann::json::parse(line, nullptr, false);
           if (!j.is_object() || !j.contains("event")) {
-            if (!line.empty()) lastError = line;
+            if (line.empty()) continue;
+            lastLine = line;
+            if (line.rfind(kFailureKindPrefix, 0) != 0) lastError = line;
             continue;
           }
           std::lock_guard lock(mutex_);
@@ -723,6 +722,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   cancelled = live_[id].cancelRequested;
   exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   error = lastError.rfind("svodag: ", 0) == 0 ? lastError.substr(8) : lastError;
+  shortOfDisk = !timedOut && failedForLackOfDisk(exitCode, lastLine);
   if (timedOut)
     error =
         "the build exceeded the time limit of " + std::to_string(config_.timeLimitSeconds) + " s";

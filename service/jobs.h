@@ -49,10 +49,13 @@ class JobsDatabaseError : public Error {
   Cause cause_;
 };
 
-// Whether a build's exit status and last error line say it ran out of disk
-// (exit 5 with ENOSPC, EDQUOT or the build's free-space refusal): such a job
+// Whether a build's exit status and the last line it wrote on stderr
+// (progress lines aside) say it ran out of disk: exit 5 and "svodag:
+// failure-kind: disk-full", which svodag writes for ENOSPC, EDQUOT or its
+// free-space refusal (apps/commands.h, failureReport). Never the message's
+// text: a file's name or a translated strerror would mislead it. Such a job
 // waits for disk and resumes instead of failing.
-bool failedForLackOfDisk(int exitCode, const std::string& error);
+bool failedForLackOfDisk(int exitCode, const std::string& lastLine);
 
 struct BuildRequest {
   std::string inputPath;  // absolute: under --inputs, or the uploaded file
@@ -168,7 +171,7 @@ class JobRunner {
   std::optional<uint64_t> freeBytes();  // the root's file system, for this user
   void run(const std::string& id);
   void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
-            bool& cancelled);
+            bool& shortOfDisk, bool& cancelled);
   // WaitingForDisk also joins waitingForDisk_ with freeAtFailure, under the
   // lock of its record.
   void setState(const std::string& id, JobState state, const std::string& error,

@@ -29,7 +29,8 @@ namespace fs = std::filesystem;
 //   hold  reports a stage, marks the folder `held` and stops itself, until
 //         the runner's SIGTERM and SIGCONT end it;
 //   nospace  makes its work directory and fails as a full disk does (exit 5);
-//   ioerror  fails with exit 5 for another reason than the disk's room.
+//   ioerror  fails with exit 5 for another reason than the disk's room,
+//            its message holding a full disk's words (a file's name).
 constexpr const char* kFakeSvodag = R"SH(#!/bin/sh
 dir=$(dirname "$0")
 input=$2 output=$4 work=${12}
@@ -37,8 +38,9 @@ case "$(cat "$dir/mode")" in
   ok) printf 'x' > "$output"; exit 0 ;;
   fail) echo "svodag: error: $input: not a mesh" >&2; exit 3 ;;
   nospace) mkdir -p "$work/tiles"; : > "$work/tiles/0000000000000001.svdag"
-        echo "svodag: error: $work/tiles/0000000000000002.svdag: write failed at byte 0: No space left on device (the disk is full)" >&2; exit 5 ;;
-  ioerror) mkdir -p "$work"; echo "svodag: error: $input: the file changed or shrank while being read" >&2; exit 5 ;;
+        echo "svodag: error: $work/tiles/0000000000000002.svdag: write failed at byte 0: No space left on device (the disk is full)" >&2
+        echo "svodag: failure-kind: disk-full" >&2; exit 5 ;;
+  ioerror) mkdir -p "$work"; echo "svodag: error: $input.No space left on device: cannot open: Permission denied" >&2; exit 5 ;;
   hold) echo '{"event":"progress","stage":"voxelize","percent":50,"eta_s":7}' >&2
         : > "$dir/held"; kill -STOP $$; exit 0 ;;
 esac
@@ -325,15 +327,17 @@ TEST_F(JobsTest, ABuildShortOfDiskWaitsForItWithItsWorkKept) {
   EXPECT_TRUE(eventually([&] { return !fs::exists(dir + "/root/.work/" + other); }));
 }
 
-TEST(JobStates, ShortOfDiskIsTheBuildsExitStatusAndItsErrno) {
-  EXPECT_TRUE(
-      failedForLackOfDisk(5, "error: x.bin: write failed at byte 4: No space left on device"));
-  EXPECT_TRUE(failedForLackOfDisk(5, "error: x.bin: flush to disk failed: Disk quota exceeded"));
-  EXPECT_TRUE(failedForLackOfDisk(
-      5, "error: 4096 bytes left on the file system of .work/1, the build needs about 9 more"));
-  EXPECT_FALSE(failedForLackOfDisk(5, "error: in.ply: not a regular file (a FIFO)"));
-  EXPECT_FALSE(failedForLackOfDisk(7, "error: No space left on device"));  // another kind
-  EXPECT_FALSE(failedForLackOfDisk(3, "error: in.obj:1: No space left on device"));
+TEST(JobStates, ShortOfDiskIsTheBuildsExitStatusAndItsFailureKindLine) {
+  EXPECT_TRUE(failedForLackOfDisk(5, "svodag: failure-kind: disk-full"));
+  // The words of a full disk in the message (a file's name, a strerror) are not its sign.
+  EXPECT_FALSE(
+      failedForLackOfDisk(5, "svodag: error: x.bin: write failed at byte 4: No space left on device"));
+  EXPECT_FALSE(failedForLackOfDisk(5, "svodag: error: x.bin: flush failed: Disk quota exceeded"));
+  EXPECT_FALSE(failedForLackOfDisk(
+      5, "svodag: error: 4096 bytes left on the file system of .work/1, the build needs 9 more"));
+  EXPECT_FALSE(failedForLackOfDisk(5, "svodag: failure-kind: disk-full (the disk is full)"));
+  EXPECT_FALSE(failedForLackOfDisk(5, "svodag: error: x svodag: failure-kind: disk-full"));
+  EXPECT_FALSE(failedForLackOfDisk(7, "svodag: failure-kind: disk-full"));  // another kind
 }
 
 TEST(JobStates, Names) {

@@ -52,6 +52,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/colour_render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
+  ${PROJECT_SOURCE_DIR}/apps/commands_test.cpp
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
   ${PROJECT_SOURCE_DIR}/service/child_output_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp
@@ -61,7 +62,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/service/viewer_test.cpp
 )
 find_package(SQLite3 REQUIRED)  # service/server_test.cpp holds the jobs database from outside
-target_link_libraries(svodag_tests PRIVATE SQLite::SQLite3 svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
+target_link_libraries(svodag_tests PRIVATE SQLite::SQLite3 svodag_commands svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main
   OpenVDB::openvdb)  # vdb_colour_test.cpp writes hostile grids
 # lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).

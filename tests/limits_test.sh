@@ -15,15 +15,24 @@ trap 'rm -rf "$dir"' EXIT
 fail() { echo "limits_test: FAIL: $*" >&2; exit 1; }
 # One thread: the tiles are built in one order, so the tile a limit stops at is known.
 args=(build "$mesh" --depth 8 --tile-depth 5 --threads 1 --progress none)
-expect() { # expect CODE MESSAGE COMMAND...: the exit code and stderr's exact last line
+expect() { # expect CODE MESSAGE COMMAND...: the exit code and stderr's exact last error line
   local want=$1 message=$2 code=0
   shift 2
   "$@" 2>"$dir/err" || code=$?
   [ "$code" -eq "$want" ] || fail "$* exited $code, not $want: $(cat "$dir/err")"
-  [ "$(tail -1 "$dir/err")" = "$message" ] || fail "$*: the message is
+  [ "$(grep -v '^svodag: failure-kind: ' "$dir/err" | tail -1)" = "$message" ] || fail "$*: the message is
   $(tail -1 "$dir/err")
 not
   $message"
+}
+# disk_full_kind: the last stderr line of the last expect is the one a full disk adds.
+disk_full_kind() {
+  [ "$(tail -1 "$dir/err")" = "svodag: failure-kind: disk-full" ] ||
+    fail "a refusal for space ends without its failure-kind line: $(cat "$dir/err")"
+}
+no_failure_kind() {
+  grep -q '^svodag: failure-kind: ' "$dir/err" && fail "not a full disk, yet: $(cat "$dir/err")"
+  return 0
 }
 
 "$svodag" "${args[@]}" -o "$dir/reference.svdag" 2>/dev/null
@@ -71,8 +80,16 @@ expect 7 "svodag: error: the build exceeded its limit of 8500000 bytes in its wo
 # --- free space: refused before the write, exit 5 -----------------------------
 SVODAG_TEST_FREE_BYTES=1000 expect 5 "svodag: error: 1000 bytes left on the file system of $dir/free.svdag.work, the build needs about 9192640 more for partitioning the triangles (nothing finished was lost; free some space and run the same command again)" \
   "$svodag" "${args[@]}" -o "$dir/free.svdag"
+disk_full_kind
 [ -e "$dir/free.svdag" ] && fail "an output exists after a refusal for space"
 # With the bins there (tile.work, above), the tiles need room for one more tile (at least 1 MiB).
 SVODAG_TEST_FREE_BYTES=1000 expect 5 "svodag: error: 1000 bytes left on the file system of $dir/tile.work, the build needs about 1048576 more for building the tiles (nothing finished was lost; free some space and run the same command again)" \
   "$svodag" "${args[@]}" -o "$dir/tile.svdag" --work "$dir/tile.work"
+disk_full_kind
+# An I/O failure that is not the disk's, its message holding a full disk's
+# words (the input's name): no failure-kind line.
+mkfifo "$dir/No space left on device.ply"
+expect 5 "svodag: error: $dir/No space left on device.ply: not a regular file (a FIFO)" \
+  "$svodag" build "$dir/No space left on device.ply" --depth 4 --progress none -o "$dir/fifo.svdag"
+no_failure_kind
 echo "limits_test: ok"
