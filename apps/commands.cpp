@@ -136,7 +136,8 @@ std::string failureReport(const Error& e) {
   for (const char* c = e.what(); *c; ++c)
     report += *c == '\n' ? "\\n" : *c == '\r' ? "\\r" : std::string(1, *c);
   report += '\n';
-  if (diskFull(e)) report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';
+  if (diskFull(e))
+    report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';
   return report;
 }
 

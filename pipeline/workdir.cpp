@@ -149,8 +149,7 @@ void WorkDir::removeArtifacts() const {
 void WorkDir::clearLevels() const {
   std::error_code error;
   fs::create_directories(levelsFolder(), error);
-  if (error)
-    throw IoError(levelsFolder() + ": cannot create: " + error.message(), error.value());
+  if (error) throw IoError(levelsFolder() + ": cannot create: " + error.message(), error.value());
   std::vector<fs::path> stale;
   for (const auto& entry : fs::directory_iterator(levelsFolder(), error)) {
     const std::string name = entry.path().filename().string();

@@ -330,8 +330,8 @@ TEST_F(JobsTest, ABuildShortOfDiskWaitsForItWithItsWorkKept) {
 TEST(JobStates, ShortOfDiskIsTheBuildsExitStatusAndItsFailureKindLine) {
   EXPECT_TRUE(failedForLackOfDisk(5, "svodag: failure-kind: disk-full"));
   // The words of a full disk in the message (a file's name, a strerror) are not its sign.
-  EXPECT_FALSE(
-      failedForLackOfDisk(5, "svodag: error: x.bin: write failed at byte 4: No space left on device"));
+  EXPECT_FALSE(failedForLackOfDisk(
+      5, "svodag: error: x.bin: write failed at byte 4: No space left on device"));
   EXPECT_FALSE(failedForLackOfDisk(5, "svodag: error: x.bin: flush failed: Disk quota exceeded"));
   EXPECT_FALSE(failedForLackOfDisk(
       5, "svodag: error: 4096 bytes left on the file system of .work/1, the build needs 9 more"));
