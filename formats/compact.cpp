@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "formats/compact_walk.h"
 
 namespace svodag {
 
@@ -262,6 +263,82 @@ CompactLevels encodeCompact(const SymDag& dag) {
   return out;
 }
 
+void CompactStructure::fail(int level, const std::string& fault) const {
+  svodag::fail(name_, level, depth_ - 1, fault);
+}
+
+void CompactStructure::checkPrefix(int level, std::span<const uint8_t> bytes) {
+  if (bytes.size() < compact::kLevelPrefixBytes) fail(level, "shorter than its 8-byte prefix");
+  if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
+        bytes[2] <= compact::kMaxReferenceBits))
+    fail(level, "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) +
+                    ", " + std::to_string(bytes[2]) + " are not increasing within 1..64 bits");
+  if (level == 0) group_ = bytes[3];
+  if (group_ != int(SymmetryGroup::Reflections) && group_ != int(SymmetryGroup::Full))
+    fail(level, "symmetry group of " + std::to_string(group_) + " transforms is unknown (8 or 48)");
+  if (bytes[3] != group_) fail(level, "symmetry group differs from the root level's");
+  if (level > 0 && bytes[4] != 0) fail(level, "a root transform below the root level");
+  for (int b = 5; b < 8; ++b)
+    if (bytes[b] != 0) fail(level, "prefix byte " + std::to_string(b) + " is not zero");
+  // A walk composes it with the transforms below: out of the group it would index past them.
+  if (level == 0 && bytes[4] >= group_)
+    fail(-1, "not canonical: root transform " + std::to_string(bytes[4]) + " is not in the group");
+}
+
+void CompactStructure::checkLevel(int level, std::span<const uint8_t> bytes, uint64_t items,
+                                  std::span<const uint8_t> above) {
+  if (level + 2 == depth_) {
+    if (bytes.size() / 8 != items)
+      fail(level,
+           std::to_string(bytes.size() / 8) + " leaves, the table says " + std::to_string(items));
+    // References are held as u32 node indices, as in version 1.
+    if (items > UINT32_MAX) fail(level, "more than 2^32-1 leaves");
+    if (level > 0) checkReferences(level, above, items);
+    return;
+  }
+  const uint64_t transformMask = (uint64_t{1} << transformBits(SymmetryGroup(group_))) - 1;
+  std::vector<uint64_t> starts((bytes.size() + 63) / 64, 0);
+  uint64_t nodes = 0;
+  walkCompactNodes(
+      bytes,
+      [&](uint64_t at, const char* why) {
+        fail(level, "node at byte " + std::to_string(at) + why);
+      },
+      [&](uint64_t at) {
+        if (++nodes > UINT32_MAX) fail(level, "more than 2^32-1 nodes");
+        starts[at >> 6] |= uint64_t{1} << (at & 63);
+      },
+      [&](uint64_t at, uint64_t value) {
+        if ((value & transformMask) >= uint64_t(group_))
+          fail(level, "node at byte " + std::to_string(at) + ": transform " +
+                          std::to_string(value & transformMask) + " is not in the group");
+      });
+  if (nodes != items)
+    fail(level, std::to_string(nodes) + " nodes, the table says " + std::to_string(items));
+  if (nodes == 0) fail(level, "holds no node");
+  if (level == 0 && nodes != 1) fail(level, "the root level must hold exactly one node");
+  starts_ = std::move(starts);  // the references into this level must hit it
+  if (level > 0) checkReferences(level, above, 0);
+}
+
+void CompactStructure::checkReferences(int level, std::span<const uint8_t> above,
+                                       uint64_t leaves) const {
+  const bool childIsLeaf = level + 2 == depth_;
+  const int transformBitCount = transformBits(SymmetryGroup(group_));
+  walkCompactNodes(
+      above, [&](uint64_t, const char*) {}, [](uint64_t) {},
+      [&](uint64_t at, uint64_t value) {
+        const uint64_t position = value >> transformBitCount;
+        const std::string node = "node at byte " + std::to_string(at);
+        if (childIsLeaf && position >= leaves)
+          fail(level - 1, node + ": leaf " + std::to_string(position) + " is out of range");
+        if (!childIsLeaf && (position >= uint64_t(starts_.size()) * 64 ||
+                             !(starts_[position >> 6] >> (position & 63) & 1)))
+          fail(level - 1, node + ": reference " + std::to_string(position) +
+                              " is not the start of a node of the level below");
+      });
+}
+
 SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
                     const std::vector<uint64_t>& nodes, const std::string& name) {
   if (depth < kMinDepth || depth > kMaxDepth)
@@ -270,102 +347,61 @@ SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& leve
   if (int(levels.size()) != count || int(nodes.size()) != count)
     fail(name, -1, 0,
          "depth " + std::to_string(depth) + " needs " + std::to_string(count) + " levels");
+  // A file's section table checks this (SvdagPrefix::checkEntry); a buffer has only its lengths.
+  if (levels.back().size() % 8 != 0)
+    fail(name, count - 1, count,
+         "length " + std::to_string(levels.back().size()) + " is not a multiple of 8");
+  // The prefixes first: a group byte that differs is named as such, before the nodes it would
+  // misread.
+  CompactStructure structure(depth, name);
+  for (int l = 0; l + 1 < count; ++l) structure.checkPrefix(l, levels[l]);
+  for (int l = 0; l < count; ++l)
+    structure.checkLevel(l, levels[l], nodes[l],
+                         l > 0 ? levels[l - 1] : std::span<const uint8_t>());
+  return canonicalCompact(depth, levels, name);
+}
 
-  // The prefixes first: the group is that of the root level, and every level must repeat it.
-  int group = 0;
-  std::vector<std::array<uint8_t, 3>> widths(count - 1);
-  for (int l = 0; l + 1 < count; ++l) {
-    const std::span<const uint8_t> bytes = levels[l];
-    if (bytes.size() < compact::kLevelPrefixBytes)
-      fail(name, l, count, "shorter than its 8-byte prefix");
-    widths[l] = {bytes[0], bytes[1], bytes[2]};
-    if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
-          bytes[2] <= compact::kMaxReferenceBits))
-      fail(name, l, count,
-           "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) + ", " +
-               std::to_string(bytes[2]) + " are not increasing within 1..64 bits");
-    if (l == 0) group = bytes[3];
-    if (group != int(SymmetryGroup::Reflections) && group != int(SymmetryGroup::Full))
-      fail(name, l, count,
-           "symmetry group of " + std::to_string(group) + " transforms is unknown (8 or 48)");
-    if (bytes[3] != group) fail(name, l, count, "symmetry group differs from the root level's");
-    if (l > 0 && bytes[4] != 0) fail(name, l, count, "a root transform below the root level");
-    for (int b = 5; b < 8; ++b)
-      if (bytes[b] != 0) fail(name, l, count, "prefix byte " + std::to_string(b) + " is not zero");
-  }
+SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
+                        const std::string& name) {
+  const int count = depth - 1;
+  const int group = levels[0][3];
   const int tbits = transformBits(SymmetryGroup(group));
-
-  // Bottom-up in stored order: leaves, then each level's nodes with their
-  // children as indices into the level below's stored order.
+  const uint64_t transformMask = (uint64_t{1} << tbits) - 1;
   const std::span<const uint8_t> leafBytes = levels.back();
-  if (leafBytes.size() % 8 != 0)
-    fail(name, count - 1, count,
-         "length " + std::to_string(leafBytes.size()) + " is not a multiple of 8");
-  if (leafBytes.size() / 8 != nodes.back())
-    fail(name, count - 1, count,
-         std::to_string(leafBytes.size() / 8) + " leaves, the table says " +
-             std::to_string(nodes.back()));
-  // References are held as u32 node indices, as in version 1.
-  if (leafBytes.size() / 8 > UINT32_MAX) fail(name, count - 1, count, "more than 2^32-1 leaves");
   std::vector<uint64_t> storedLeaves(leafBytes.size() / 8);
   for (size_t i = 0; i < storedLeaves.size(); ++i)
     storedLeaves[i] = getLittle(&leafBytes[8 * i], 8);
 
+  // Bottom-up in stored order: each level's nodes with their children as
+  // indices into the level below's stored order. The structure is checked:
+  // a fault here is this program's.
+  const auto unchecked = [&](uint64_t, const char*) {
+    throw Error(ErrorKind::Internal, name + ": compact levels decoded before they were checked");
+  };
   std::vector<std::vector<ParsedNode>> parsed(count - 1);
   std::vector<uint64_t> startsBelow;  // byte offsets of the level below's nodes, ascending
-  uint64_t nodesBelow = storedLeaves.size();
   for (int l = count - 2; l >= 0; --l) {
-    const std::span<const uint8_t> bytes = levels[l];
+    const CompactLevelView view(levels[l]);
     std::vector<uint64_t> starts;
-    const uint64_t end = bytes.size() - compact::kLevelPrefixBytes;
-    const uint8_t* base = bytes.data() + compact::kLevelPrefixBytes;
-    for (uint64_t at = 0; at < end;) {
-      const std::string node = "node at byte " + std::to_string(at);
-      if (end - at < 2) fail(name, l, count, node + " is cut short");
-      const uint32_t header = uint32_t(getLittle(base + at, 2));
-      if (header == 0) fail(name, l, count, node + " is empty");
-      if (parsed[l].size() == UINT32_MAX) fail(name, l, count, "more than 2^32-1 nodes");
-      ParsedNode p;
-      uint64_t bit = 8 * at + 16;  // the bit after the header
-      int slot = 0;
-      for (int o = 0; o < 8; ++o) {
-        const int code = int(header >> (2 * o) & 3);
-        if (code == 0) continue;
-        const int width = widths[l][code - 1];
-        if (8 * end - bit < uint64_t(width)) fail(name, l, count, node + " is cut short");
-        const uint64_t value = getBits(base, end, bit, width);
-        bit += uint64_t(width);
-        const uint64_t transform = value & ((uint64_t{1} << tbits) - 1), reference = value >> tbits;
-        if (transform >= uint64_t(group))
-          fail(name, l, count,
-               node + ": transform " + std::to_string(transform) + " is not in the group");
-        uint64_t child = reference;
-        if (l + 2 == count) {
-          if (reference >= nodesBelow)
-            fail(name, l, count, node + ": leaf " + std::to_string(reference) + " is out of range");
-        } else {
-          auto it = std::lower_bound(startsBelow.begin(), startsBelow.end(), reference);
-          if (it == startsBelow.end() || *it != reference)
-            fail(name, l, count,
-                 node + ": reference " + std::to_string(reference) +
-                     " is not the start of a node of the level below");
-          child = uint64_t(it - startsBelow.begin());
-        }
-        p.mask |= uint8_t(1u << o);
-        p.kids[slot++] = {uint32_t(child), uint8_t(transform)};
-      }
-      starts.push_back(at);
-      parsed[l].push_back(p);
-      at = (bit + 7) / 8;
-    }
-    if (parsed[l].size() != nodes[l])
-      fail(name, l, count,
-           std::to_string(parsed[l].size()) + " nodes, the table says " + std::to_string(nodes[l]));
-    if (parsed[l].empty()) fail(name, l, count, "holds no node");
+    int slot = 0;
+    walkCompactNodes(
+        levels[l], unchecked,
+        [&](uint64_t at) {
+          starts.push_back(at);
+          parsed[l].push_back({uint8_t(CompactLevelView::childMask(view.header(at))), {}});
+          slot = 0;
+        },
+        [&](uint64_t, uint64_t value) {
+          const uint64_t reference = value >> tbits;
+          const uint64_t child =
+              l + 2 == count
+                  ? reference
+                  : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), reference) -
+                             startsBelow.begin());
+          parsed[l].back().kids[size_t(slot++)] = {uint32_t(child), uint8_t(value & transformMask)};
+        });
     startsBelow = std::move(starts);
-    nodesBelow = parsed[l].size();
   }
-  if (parsed[0].size() != 1) fail(name, 0, count, "the root level must hold exactly one node");
 
   // Canonical order, bottom-up: sort each level by content, children renamed.
   SymDag dag;

@@ -11,6 +11,7 @@
 #include <functional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/symmetry.h"
@@ -133,11 +134,43 @@ std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, Sy
 void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
                        uint8_t mask, const uint64_t* values);
 
-// Validates every byte: structure, references in range and at node starts,
-// the SymDag canonical under its group, and the bytes exactly those
-// encodeCompact gives for it. Throws Error (Format) "<name>: level L: fault".
+// The one owner of the compact levels' structure (section 14), checked
+// root first, one level at a time, as SvdagPrefix reads a file's prefix:
+// each interior level's 8-byte prefix, then its nodes (cut short, empty,
+// transforms in the group, the count the table gives), then the
+// references of the level above into it. Faults are Error (Format)
+// "<name>: level L: fault" ("leaf level L" for the last).
+class CompactStructure {
+ public:
+  CompactStructure() = default;
+  CompactStructure(int depth, std::string name) : depth_(depth), name_(std::move(name)) {}
+  // Interior level `level`'s prefix; level 0's sets the group, which every level must repeat.
+  void checkPrefix(int level, std::span<const uint8_t> bytes);
+  // Level `level` (its prefix checked), `items` its node or leaf count by
+  // the table; `above` is level level-1, checked before (empty for the root).
+  void checkLevel(int level, std::span<const uint8_t> bytes, uint64_t items,
+                  std::span<const uint8_t> above);
+  int group() const { return group_; }
+
+ private:
+  [[noreturn]] void fail(int level, const std::string& fault) const;
+  void checkReferences(int level, std::span<const uint8_t> above, uint64_t leaves) const;
+  int depth_ = 0;
+  std::string name_;
+  int group_ = 0;
+  // Bit i set when byte i of the last interior level checked starts a node.
+  std::vector<uint64_t> starts_;
+};
+
+// Validates every byte: the structure (CompactStructure), then
+// canonicalCompact. Throws Error (Format) "<name>: level L: fault".
 SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
                     const std::vector<uint64_t>& nodes, const std::string& name);
+// The canonical check alone, for levels whose structure CompactStructure
+// passed (SvdagPrefix::checkWhole): the SymDag canonical under its group,
+// and the bytes exactly those encodeCompact gives for it.
+SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
+                        const std::string& name);
 
 // A standalone buffer (for `svodag stats`): u8 depth, 7 zero bytes, u64
 // length and u64 node count per level, then the levels.

@@ -142,6 +142,77 @@ TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
   }
 }
 
+// CompactStructure is the one owner of the levels' structure: each way of
+// breaking it gives the same message in a file (SvdagPrefix, before the
+// canonical check) and in a buffer (parseCompact).
+TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
+  const Dag dag = randomDag(6, 3);
+  const uint64_t voxels = countTree(dag.view()).voxels;
+  const CompactLevels good = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Reflections));
+  const size_t level1Nodes = good.levels[1].size() - compact::kLevelPrefixBytes;
+  const uint64_t leaves = good.nodes.back();
+  const auto faultOf = [&](const CompactLevels& bad) {
+    const std::string inFile = parseError(sealedFile(6, bad, voxels, 8));
+    std::string inBuffer;
+    try {
+      parseCompactBuffer(compactBuffer(bad), "test.svdag");
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Format);
+      inBuffer = e.what();
+    }
+    EXPECT_EQ(inFile, inBuffer);
+    return inFile;
+  };
+  const auto with = [&](auto&& change) {
+    CompactLevels bad = good;
+    change(bad);
+    return faultOf(bad);
+  };
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1].resize(4); }),
+            "test.svdag: level 1: shorter than its 8-byte prefix");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][1] = c.levels[1][0]; }),
+            "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
+                std::to_string(good.levels[1][0]) + ", " + std::to_string(good.levels[1][2]) +
+                " are not increasing within 1..64 bits");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][3] = 7; }),
+            "test.svdag: level 0: symmetry group of 7 transforms is unknown (8 or 48)");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][3] = 48; }),
+            "test.svdag: level 2: symmetry group differs from the root level's");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][4] = 1; }),
+            "test.svdag: level 1: a root transform below the root level");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 1; }),
+            "test.svdag: level 1: prefix byte 5 is not zero");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][4] = 8; }),
+            "test.svdag: compact DAG: not canonical: root transform 8 is not in the group");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][8] = 0, c.levels[1][9] = 0; }),
+            "test.svdag: level 1: node at byte 0 is empty");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1].push_back(1); }),
+            "test.svdag: level 1: node at byte " + std::to_string(level1Nodes) + " is cut short");
+  EXPECT_EQ(with([](CompactLevels& c) { c.nodes[1] += 1; }),
+            "test.svdag: level 1: " + std::to_string(good.nodes[1]) + " nodes, the table says " +
+                std::to_string(good.nodes[1] + 1));
+  EXPECT_EQ(with([](CompactLevels& c) {
+              c.levels[0].insert(c.levels[0].end(), c.levels[0].begin() + 8, c.levels[0].end());
+              c.nodes[0] = 2;
+            }),
+            "test.svdag: level 0: the root level must hold exactly one node");
+  EXPECT_EQ(with([](CompactLevels& c) { c.nodes.back() += 1; }),
+            "test.svdag: leaf level 4: " + std::to_string(leaves) + " leaves, the table says " +
+                std::to_string(leaves + 1));
+  EXPECT_NE(with([](CompactLevels& c) {
+              c.levels.back().resize(c.levels.back().size() - 8);
+              c.nodes.back() -= 1;
+            }).find(": leaf " + std::to_string(leaves - 1) + " is out of range"),
+            std::string::npos);
+  {
+    // Level 2 cut to its prefix: no node, so level 1's first reference hits none.
+    CompactLevels bad = good;
+    bad.levels[2].resize(8);
+    bad.nodes[2] = 0;
+    EXPECT_EQ(faultOf(bad), "test.svdag: level 2: holds no node");
+  }
+}
+
 TEST(CompactFile, PlainLevelsInAVersion2FileAreRefused) {
   // A version-1 file relabelled version 2: its plain kinds are reserved there.
   const Dag dag = randomDag(5, 4);

@@ -10,7 +10,6 @@
 #include "core/error.h"
 #include "formats/colour_attribute.h"
 #include "formats/compact.h"
-#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 
 namespace svodag {
@@ -112,7 +111,8 @@ SvdagPrefix::SvdagPrefix(std::span<const uint8_t> header, uint64_t fileBytes, st
   plain_.depth = depth();
   // Never reallocated: a reader may walk the levels added while another adds more.
   plain_.interior.reserve(size_t(levelCount()));
-  compact_.reserve(size_t(levelCount()));
+  compactLevels_.reserve(size_t(levelCount()));
+  compact_ = CompactStructure(depth(), name_);
 }
 
 void SvdagPrefix::fail(const std::string& where, const std::string& fault) const {
@@ -237,7 +237,7 @@ void SvdagPrefix::addLevels(std::span<const std::span<const uint8_t>> sections) 
     // differs is named as such, before the nodes it would misread.
     if (compact())
       for (size_t i = 0; i < sections.size(); ++i)
-        if (first + int(i) + 1 < levelCount()) checkCompactPrefix(first + int(i), sections[i]);
+        if (first + int(i) + 1 < levelCount()) compact_.checkPrefix(first + int(i), sections[i]);
     for (size_t i = 0; i < sections.size(); ++i) {
       if (compact())
         addCompactLevel(first + int(i), sections[i]);
@@ -250,7 +250,7 @@ void SvdagPrefix::addLevels(std::span<const std::span<const uint8_t>> sections) 
     added_ = first;
     plain_.interior.resize(std::min(plain_.interior.size(), size_t(first)));
     if (first < levelCount()) plain_.leaves = {};
-    compact_.resize(std::min(compact_.size(), size_t(first)));
+    compactLevels_.resize(std::min(compactLevels_.size(), size_t(first)));
     throw;
   }
 }
@@ -317,83 +317,13 @@ void SvdagPrefix::checkPlainReferences(int level) const {
   }
 }
 
-// Version 2 (section 14): what a walk of levels 0..level needs; the
-// canonical form needs every level (checkWhole). The faults read as
-// parseCompact's.
-std::string SvdagPrefix::compactWhere(int level) const {
-  return level + 1 == levelCount() ? "leaf level " + str(uint64_t(level))
-                                   : "level " + str(uint64_t(level));
-}
-
-void SvdagPrefix::checkCompactPrefix(int level, std::span<const uint8_t> bytes) {
-  const std::string where = compactWhere(level);
-  if (bytes.size() < compact::kLevelPrefixBytes) fail(where, "shorter than its 8-byte prefix");
-  if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
-        bytes[2] <= compact::kMaxReferenceBits))
-    fail(where, "reference widths " + str(bytes[0]) + ", " + str(bytes[1]) + ", " + str(bytes[2]) +
-                    " are not increasing within 1..64 bits");
-  if (level == 0) group_ = bytes[3];
-  if (group_ != int(SymmetryGroup::Reflections) && group_ != int(SymmetryGroup::Full))
-    fail(where, "symmetry group of " + str(uint64_t(group_)) + " transforms is unknown (8 or 48)");
-  if (bytes[3] != group_) fail(where, "symmetry group differs from the root level's");
-  if (level > 0 && bytes[4] != 0) fail(where, "a root transform below the root level");
-  for (int b = 5; b < 8; ++b)
-    if (bytes[b] != 0) fail(where, "prefix byte " + str(uint64_t(b)) + " is not zero");
-  if (level == 0 && bytes[4] >= group_)
-    fail("compact DAG", "not canonical: root transform " + str(bytes[4]) + " is not in the group");
-}
-
+// Version 2 (section 14): what a walk of levels 0..level needs, checked by
+// compact_ (formats/compact.h), the one owner of the structure; the
+// canonical form needs every level (checkWhole).
 void SvdagPrefix::addCompactLevel(int level, std::span<const uint8_t> section) {
-  const std::string where = compactWhere(level);
-  const uint64_t items = entry(levelEntry(level)).itemCount;
-  if (level + 1 == levelCount()) {
-    if (section.size() / 8 != items)
-      fail(where, str(section.size() / 8) + " leaves, the table says " + str(items));
-    if (items > UINT32_MAX) fail(where, "more than 2^32-1 leaves");
-    compact_.push_back(section);
-    if (level > 0) checkCompactReferences(level);
-    return;
-  }
-  const auto bytes = section;
-  const uint64_t transformMask = (uint64_t{1} << transformBits(SymmetryGroup(group_))) - 1;
-  std::vector<uint64_t> starts((bytes.size() + 63) / 64, 0);
-  uint64_t nodes = 0;
-  walkCompactNodes(
-      bytes, [&](uint64_t at, const char* why) { fail(where, "node at byte " + str(at) + why); },
-      [&](uint64_t at) {
-        if (++nodes > UINT32_MAX) fail(where, "more than 2^32-1 nodes");
-        starts[at >> 6] |= uint64_t{1} << (at & 63);
-      },
-      [&](uint64_t at, uint64_t value) {
-        if ((value & transformMask) >= uint64_t(group_))
-          fail(where, "node at byte " + str(at) + ": transform " + str(value & transformMask) +
-                          " is not in the group");
-      });
-  if (nodes != items) fail(where, str(nodes) + " nodes, the table says " + str(items));
-  if (nodes == 0) fail(where, "holds no node");
-  if (level == 0 && nodes != 1) fail(where, "the root level must hold exactly one node");
-  compact_.push_back(section);
-  starts_ = std::move(starts);  // the references into this level must hit it
-  if (level > 0) checkCompactReferences(level);
-}
-
-void SvdagPrefix::checkCompactReferences(int level) const {
-  const int parent = level - 1;
-  const std::string where = compactWhere(parent);
-  const bool childIsLeaf = level + 1 == levelCount();
-  const int transformBitCount = transformBits(SymmetryGroup(group_));
-  const uint64_t leaves = entry(levelEntry(level)).itemCount;
-  walkCompactNodes(
-      compact_[size_t(parent)], [&](uint64_t, const char*) {}, [](uint64_t) {},
-      [&](uint64_t at, uint64_t value) {
-        const uint64_t position = value >> transformBitCount;
-        if (childIsLeaf && position >= leaves)
-          fail(where, "node at byte " + str(at) + ": leaf " + str(position) + " is out of range");
-        if (!childIsLeaf &&
-            (position >= uint64_t(starts_.size()) * 64 || !bitSet(starts_, position)))
-          fail(where, "node at byte " + str(at) + ": reference " + str(position) +
-                          " is not the start of a node of the level below");
-      });
+  compact_.checkLevel(level, section, entry(levelEntry(level)).itemCount,
+                      level > 0 ? compactLevels_[size_t(level) - 1] : std::span<const uint8_t>());
+  compactLevels_.push_back(section);
 }
 
 std::optional<SymDag> SvdagPrefix::checkWhole() {
@@ -403,9 +333,7 @@ std::optional<SymDag> SvdagPrefix::checkWhole() {
   std::optional<SymDag> reduced;
   uint64_t voxels = 0;
   if (compact()) {
-    std::vector<uint64_t> nodes;
-    for (int l = 0; l < levelCount(); ++l) nodes.push_back(entry(levelEntry(l)).itemCount);
-    reduced = parseCompact(depth(), compact_, nodes, name_);
+    reduced = canonicalCompact(depth(), compactLevels_, name_);
     voxels = voxelsOf(*reduced);
   } else {
     voxels = countTree(plain_).voxels;

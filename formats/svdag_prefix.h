@@ -18,6 +18,7 @@
 #include "core/dag.h"
 #include "core/symmetry.h"
 #include "core/world.h"
+#include "formats/compact.h"
 #include "formats/svdag_layout.h"
 
 namespace svodag {
@@ -93,18 +94,15 @@ class SvdagPrefix {
   const DagView& plainLevels() const { return plain_; }
   // Version 2: the compact level sections added so far, root first; and
   // the file's group size, once level 0 is added.
-  const std::vector<std::span<const uint8_t>>& compactLevels() const { return compact_; }
-  int symmetryGroup() const { return group_; }
+  const std::vector<std::span<const uint8_t>>& compactLevels() const { return compactLevels_; }
+  int symmetryGroup() const { return compact_.group(); }
 
  private:
   [[noreturn]] void fail(const std::string& where, const std::string& fault) const;
   std::string sectionName(int index) const;
   void addPlainLevel(int level, std::span<const uint8_t> section);
   void addCompactLevel(int level, std::span<const uint8_t> section);
-  void checkCompactPrefix(int level, std::span<const uint8_t> bytes);  // its 8 bytes
-  void checkPlainReferences(int level) const;                          // of level-1 into level
-  void checkCompactReferences(int level) const;                        // likewise
-  std::string compactWhere(int level) const;
+  void checkPlainReferences(int level) const;  // of level-1 into level
 
   std::string name_;
   uint64_t fileBytes_ = 0;
@@ -116,10 +114,10 @@ class SvdagPrefix {
   std::vector<svdag::SectionEntry> table_;
   int added_ = 0;
   DagView plain_;
-  std::vector<std::span<const uint8_t>> compact_;
-  int group_ = 0;
-  // Bit i set when word (version 1) or byte (version 2) i of the last
-  // interior level added starts a node: what the references into it must hit.
+  std::vector<std::span<const uint8_t>> compactLevels_;
+  CompactStructure compact_;  // version 2: the levels' structure, one owner
+  // Bit i set when word i of the last interior level added (version 1)
+  // starts a node: what the references into it must hit.
   std::vector<uint64_t> starts_;
 };
 
