@@ -329,12 +329,13 @@ void CompactStructure::checkReferences(int level, std::span<const uint8_t> above
       above, [&](uint64_t, const char*) {}, [](uint64_t) {},
       [&](uint64_t at, uint64_t value) {
         const uint64_t position = value >> transformBitCount;
-        const std::string node = "node at byte " + std::to_string(at);
         if (childIsLeaf && position >= leaves)
-          fail(level - 1, node + ": leaf " + std::to_string(position) + " is out of range");
+          fail(level - 1, "node at byte " + std::to_string(at) + ": leaf " +
+                              std::to_string(position) + " is out of range");
         if (!childIsLeaf && (position >= uint64_t(starts_.size()) * 64 ||
                              !(starts_[position >> 6] >> (position & 63) & 1)))
-          fail(level - 1, node + ": reference " + std::to_string(position) +
+          fail(level - 1, "node at byte " + std::to_string(at) + ": reference " +
+                              std::to_string(position) +
                               " is not the start of a node of the level below");
       });
 }
