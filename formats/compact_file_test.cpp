@@ -53,6 +53,34 @@ std::vector<uint8_t> sealedFile(int depth, const CompactLevels& levels, uint64_t
   return bytes;
 }
 
+// The first reference of a compact interior level at least `minWidth` bits
+// wide: its node's byte offset and its first bit, after the prefix.
+struct Reference {
+  uint64_t node = 0, bit = 0;
+  int width = 0;  // 0: none
+};
+Reference firstReference(const std::vector<uint8_t>& level, int minWidth) {
+  const uint8_t* widths = level.data();
+  for (uint64_t at = 0; 8 + at < level.size();) {
+    const uint32_t header = uint32_t(level[8 + at]) | uint32_t(level[9 + at]) << 8;
+    uint64_t b = 8 * at + 16;
+    for (int o = 0; o < 8; ++o)
+      if (const int code = int(header >> (2 * o) & 3)) {
+        if (widths[code - 1] >= minWidth) return {at, b, widths[code - 1]};
+        b += widths[code - 1];
+      }
+    at = (b + 7) / 8;
+  }
+  return {};
+}
+void setReference(std::vector<uint8_t>& level, const Reference& ref, uint64_t value) {
+  for (int i = 0; i < ref.width; ++i) {
+    uint8_t& byte = level[8 + (ref.bit + uint64_t(i)) / 8];
+    const uint8_t mask = uint8_t(1u << ((ref.bit + uint64_t(i)) % 8));
+    byte = uint8_t(value >> i & 1 ? byte | mask : byte & ~mask);
+  }
+}
+
 }  // namespace
 
 TEST(CompactFile, WriteThenReadGivesTheSameDagAndVersion2) {
@@ -205,6 +233,25 @@ TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
             }).find(": leaf " + std::to_string(leaves - 1) + " is out of range"),
             std::string::npos);
   {
+    // Under the 48 transforms a reference's 6 transform bits can name 48..63.
+    const CompactLevels full = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));
+    CompactLevels bad = full;
+    const Reference ref = firstReference(bad.levels[1], 6);
+    ASSERT_GT(ref.width, 0);
+    Reference transform = ref;
+    transform.width = 6;
+    setReference(bad.levels[1], transform, 63);
+    const std::string inFile = parseError(sealedFile(6, bad, voxels, 48));
+    EXPECT_EQ(inFile, "test.svdag: level 1: node at byte " + std::to_string(ref.node) +
+                          ": transform 63 is not in the group");
+    try {
+      parseCompactBuffer(compactBuffer(bad), "test.svdag");
+      ADD_FAILURE() << "a transform outside the group was read";
+    } catch (const Error& e) {
+      EXPECT_EQ(std::string(e.what()), inFile);
+    }
+  }
+  {
     // Level 2 cut to its prefix: no node, so level 1's first reference hits none.
     CompactLevels bad = good;
     bad.levels[2].resize(8);
@@ -246,28 +293,11 @@ namespace svodag {
 TEST(CompactFile, APrefixChecksTheReferencesIntoEachLevelItReads) {
   const Dag dag = randomDag(9, 6);
   CompactLevels bad = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));
-  std::vector<uint8_t>& level = bad.levels[1];
-  const uint8_t* widths = level.data();
   // A reference wide enough to hold position 1 and its transform (6 bits).
-  uint64_t node = 0, bit = 0;
-  int width = 0;
-  for (uint64_t at = 0; width == 0 && 8 + at < level.size();) {
-    const uint32_t header = uint32_t(level[8 + at]) | uint32_t(level[9 + at]) << 8;
-    uint64_t b = 8 * at + 16;
-    for (int o = 0; o < 8; ++o)
-      if (const int code = int(header >> (2 * o) & 3)) {
-        if (width == 0 && widths[code - 1] >= 7) node = at, bit = b, width = widths[code - 1];
-        b += widths[code - 1];
-      }
-    at = (b + 7) / 8;
-  }
-  ASSERT_GT(width, 0);
-  const uint64_t value = uint64_t{1} << 6;  // byte 1 of level 2: inside its first node
-  for (int i = 0; i < width; ++i) {
-    uint8_t& byte = level[8 + (bit + uint64_t(i)) / 8];
-    const uint8_t mask = uint8_t(1u << ((bit + uint64_t(i)) % 8));
-    byte = uint8_t(value >> i & 1 ? byte | mask : byte & ~mask);
-  }
+  const Reference ref = firstReference(bad.levels[1], 7);
+  ASSERT_GT(ref.width, 0);
+  const uint64_t node = ref.node;
+  setReference(bad.levels[1], ref, uint64_t{1} << 6);  // byte 1 of level 2: inside its first node
   const std::vector<uint8_t> file = sealedFile(9, bad, countTree(dag.view()).voxels, 48);
   std::vector<uint64_t> aligned((file.size() + 7) / 8);
   std::memcpy(aligned.data(), file.data(), file.size());
