@@ -63,7 +63,8 @@ add_executable(svodag_tests
 find_package(SQLite3 REQUIRED)  # service/server_test.cpp holds the jobs database from outside
 target_link_libraries(svodag_tests PRIVATE SQLite::SQLite3 svodag::service svodag::pipeline svodag::image svodag::render svodag::vdb svodag::formats nlohmann_json::nlohmann_json
   OpenImageIO::OpenImageIO ${XXHASH_LIBRARY} GTest::gtest_main
-  OpenVDB::openvdb)  # vdb_colour_test.cpp writes hostile grids
+  OpenVDB::openvdb  # vdb_colour_test.cpp writes hostile grids
+  draco::draco)  # draco_test.cpp encodes float colours, which draco_encoder cannot write
 # lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).
 set_source_files_properties(${PROJECT_SOURCE_DIR}/render/lanes_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -280,6 +280,35 @@ TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
                 ": mesh 0 primitive 0: vertex 0: COLOR_0 is -0.5, outside [0, 1]");
 }
 
+TEST(GltfAttack, ABaseColorFactorOutsideZeroToOneIsAnErrorNamingTheMaterial) {
+  // The spec bounds baseColorFactor to [0, 1]: 1e300 and -5 were clamped without a word.
+  const auto factored = [&](const std::string& factor) {
+    return gltfOf(
+        kTriangle,
+        R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+        R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"material":1}]}],)"
+        R"("materials":[{},{"pbrMetallicRoughness":{"baseColorFactor":)" +
+            factor +
+            R"(}}],)"
+            R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
+            R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])");
+  };
+  EXPECT_EQ(error("huge-factor.gltf", factored("[1e300,0.5,0.5,1]")),
+            tempPath("huge-factor.gltf") +
+                ": mesh 0 primitive 0: material 1: baseColorFactor[0] is 1e+300, outside [0, 1]");
+  EXPECT_EQ(error("negative-factor.gltf", factored("[0.5,-5,0.5,1]")),
+            tempPath("negative-factor.gltf") +
+                ": mesh 0 primitive 0: material 1: baseColorFactor[1] is -5, outside [0, 1]");
+  // Within the slack of an exporter's rounding: read, as 1.
+  const std::string path = writeFile("round-factor.gltf", factored("[0.5,0.5,1.0000005,1]"));
+  auto stream = openTriangleStream(path, withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{0.5f, 0.5f, 1}));
+  // Without colour the shape reads.
+  EXPECT_EQ(streamAll(tempPath("huge-factor.gltf")).size(), 1u);
+}
+
 TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
   // 70000 x 1 texels: stb_image would decode it; a texture has at most 65536 a side.
   std::string png;
@@ -445,6 +474,34 @@ TEST(MtlAttack, AMapRangeOtherThanTheIdentityIsRefusedNotIgnored) {
   std::vector<Triangle> part;
   EXPECT_EQ(stream->next(part, 4), 1u);
   ASSERT_EQ(stream->textures().size(), 1u);
+}
+
+TEST(MtlAttack, AnUnusedMaterialsTextureIsNeitherCheckedNorListed) {
+  // Every map_Kd was checked and listed (so decoded): an unused material's missing texture
+  // failed the build, its huge one cost its decoding.
+  writeFile("used.png", "not read by this test");
+  writeFile("huge.png", "not read by this test either");
+  std::filesystem::remove(tempPath("gone.png"));
+  const std::string mtl =
+      writeFile("unused.mtl", "newmtl gone\nmap_Kd " + tempPrefix() + "gone.png\nnewmtl huge\n" +
+                                  "map_Kd " + tempPrefix() + "huge.png\nnewmtl used\nKd 1 0 0\n" +
+                                  "map_Kd " + tempPrefix() + "used.png\n");
+  const auto objUsing = [&](const std::string& name, const std::string& material) {
+    return writeFile(name, "mtllib " + tempPrefix() +
+                               "unused.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl " + material +
+                               "\nf 1/1 2/1 3/1\n");
+  };
+  auto stream = openTriangleStream(objUsing("uses-one.obj", "used"), withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->colours()->at(0).texture, 0);
+  EXPECT_EQ(stream->next(part, 4), 0u);
+  ASSERT_EQ(stream->textures().size(), 1u);
+  EXPECT_EQ(stream->textures()[0].path, tempPath("used.png"));
+  EXPECT_EQ(meshSideFiles(*stream), (std::vector<std::string>{mtl, tempPath("used.png")}));
+  // A face of the material whose texture is missing: the .mtl line's error, as before.
+  EXPECT_EQ(streamError(objUsing("uses-gone.obj", "gone"), withColour()),
+            mtl + ":2: texture " + tempPath("gone.png") + ": No such file or directory");
 }
 
 TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {

@@ -242,7 +242,10 @@ TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
     std::ofstream(dir + "/" + name) << text;
     return dir + "/" + name;
   };
-  EXPECT_EQ(streamError(withColour(), obj("a.obj", "mtllib missing.mtl\n")),
+  // A face of the material: a texture no face uses is not looked for.
+  EXPECT_EQ(streamError(withColour(), obj("a.obj",
+                                          "mtllib missing.mtl\nv 0 0 0\nv 1 0 0\n"
+                                          "v 0 1 0\nvt 0 0\nusemtl a\nf 1/1 2/1 3/1\n")),
             dir + "/missing.mtl:3: texture " + dir + "/gone.png: " + std::strerror(ENOENT));
   EXPECT_EQ(streamError(withColour(), obj("b.obj", "mtllib ok.mtl\nv 0 0 0\nvt nan 0\n")),
             dir + "/b.obj:3: vt: texture coordinate is NaN or infinite");

@@ -130,12 +130,17 @@ class DracoTriangleStream final : public TriangleStream {
     for (int k = 0; k < 3; ++k) {
       float rgb[3] = {1, 1, 1};
       const int8_t read = int8_t(std::min<int>(3, colours_->num_components()));
+      const auto vertex = [&] { return path() + ": vertex " + std::to_string(corners[k].value()); };
       if (!colours_->ConvertValue<float>(colours_->mapped_index(corners[k]), read, rgb) ||
           !std::isfinite(rgb[0]) || !std::isfinite(rgb[1]) || !std::isfinite(rgb[2]))
-        throwInputError(path() + ": vertex " + std::to_string(corners[k].value()) +
-                        ": its colour cannot be read");
-      // Integer colours convert normalized to [0, 1]; float ones are taken as [0, 1] too.
-      for (int c = 0; c < 3; ++c) s.corner[size_t(k)][size_t(c)] = srgbToLinear(rgb[c]);
+        throwInputError(vertex() + ": its colour cannot be read");
+      // Integer colours convert normalized to [0, 1]; a float one past it (0..255 written as
+      // floats) would be clamped to a wrong colour: refused, as PLY's and glTF's are.
+      for (int c = 0; c < 3; ++c) {
+        if (!isColourFraction(rgb[c]))
+          throwColourOutside(vertex() + ": COLOR component " + std::to_string(c), rgb[c]);
+        s.corner[size_t(k)][size_t(c)] = srgbToLinear(rgb[c]);
+      }
     }
     return s;
   }

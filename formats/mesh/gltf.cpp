@@ -494,8 +494,6 @@ class GltfTriangleStream final : public TriangleStream {
   // (a thousand ran out of descriptors under the usual `ulimit -n` of 1024, and more of
   // FileMapping's 16 384 slots: an I/O error). Half the usual descriptors leaves the rest.
   static constexpr size_t kMaxBufferFiles = 512;
-  // What a float COLOR_0 may pass 1 by (an exporter's rounding) before it is refused.
-  static constexpr double kColourSlack = 1e-6;
 
   void load(const MeshSource& source) {
     const bool binary =
@@ -959,8 +957,15 @@ class GltfTriangleStream final : public TriangleStream {
         throwInputError(d.where + ": no material " + std::to_string(primitive.material));
       const tinygltf::PbrMetallicRoughness& pbr =
           gltf_.model.materials[size_t(primitive.material)].pbrMetallicRoughness;
-      for (size_t k = 0; k < 3 && k < pbr.baseColorFactor.size(); ++k)
-        d.factor[k] = float(std::clamp(pbr.baseColorFactor[k], 0.0, 1.0));
+      // The spec bounds the factor to [0, 1]: past it the file is invalid, not to be clamped.
+      for (size_t k = 0; k < 3 && k < pbr.baseColorFactor.size(); ++k) {
+        const double value = pbr.baseColorFactor[k];
+        if (!isColourFraction(value))
+          throwColourOutside(d.where + ": material " + std::to_string(primitive.material) +
+                                 ": baseColorFactor[" + std::to_string(k) + "]",
+                             value);
+        d.factor[k] = float(std::clamp(value, 0.0, 1.0));
+      }
       d.coloured = true;
       if (pbr.baseColorTexture.index >= 0) {
         int texCoord = pbr.baseColorTexture.texCoord;
@@ -1079,12 +1084,9 @@ class GltfTriangleStream final : public TriangleStream {
           throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) +
                           ": COLOR_0 is NaN or infinite");
         // The spec's range; past it (0..255 written as floats) the clamp was silently wrong.
-        if (!(value >= 0 && value <= 1 + kColourSlack)) {
-          char text[32];
-          std::snprintf(text, sizeof text, "%.9g", value);
-          throwInputError(d.where + ": vertex " + std::to_string(vertex[k]) + ": COLOR_0 is " +
-                          text + ", outside [0, 1]");
-        }
+        if (!isColourFraction(value))
+          throwColourOutside(d.where + ": vertex " + std::to_string(vertex[k]) + ": COLOR_0",
+                             value);
         s.corner[size_t(k)][size_t(c)] = d.factor[size_t(c)] * float(std::clamp(value, 0.0, 1.0));
       }
       if (d.texture >= 0) {

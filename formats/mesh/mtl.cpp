@@ -32,9 +32,18 @@ int optionArity(std::string_view option) {
 
 int32_t MtlTextures::add(TextureRef texture, uint64_t device, uint64_t inode) {
   const auto [at, added] =
-      index.try_emplace({device, inode, texture.wrapU, texture.wrapV}, int32_t(list.size()));
-  if (added) list.push_back(std::move(texture));
+      index.try_emplace({device, inode, texture.wrapU, texture.wrapV}, int32_t(named.size()));
+  if (added) named.push_back({std::move(texture)});
   return at->second;
+}
+
+int32_t MtlTextures::use(int32_t n) {
+  Named& texture = named[size_t(n)];
+  if (texture.listed < 0) {
+    texture.listed = int32_t(list.size());
+    list.push_back(texture.ref);
+  }
+  return texture.listed;
 }
 
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
@@ -126,15 +135,20 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     if (name.empty()) throwInputError(where + ": map_Kd without a file name");
     std::replace(name.begin(), name.end(), '\\', '/');  // exporters on Windows
     texture.path = resolveSideFile(name, folder, sideFilesUnder, where + ": map_Kd");
-    if (::access(texture.path.c_str(), R_OK) != 0)
-      throwInputError(where + ": texture " + texture.path + ": " + std::strerror(errno));
-    // The image reader would wait on a FIFO forever, or read a device without end.
+    // A missing or unreadable texture fails only the faces that use it (an unused material's
+    // texture often does not travel with the MTL).
+    current->texture = -1;
+    current->textureFault.clear();
     struct stat info {};
-    if (::stat(texture.path.c_str(), &info) != 0 || !S_ISREG(info.st_mode))
-      throwInputError(where + ": texture " + texture.path + ": not a regular file" +
-                      (S_ISFIFO(info.st_mode) ? " (a FIFO)" : ""));
-    current->texture =
-        textures.add(std::move(texture), uint64_t(info.st_dev), uint64_t(info.st_ino));
+    if (::access(texture.path.c_str(), R_OK) != 0)
+      current->textureFault = where + ": texture " + texture.path + ": " + std::strerror(errno);
+    // The image reader would wait on a FIFO forever, or read a device without end.
+    else if (::stat(texture.path.c_str(), &info) != 0 || !S_ISREG(info.st_mode))
+      current->textureFault = where + ": texture " + texture.path + ": not a regular file" +
+                              (S_ISFIFO(info.st_mode) ? " (a FIFO)" : "");
+    else
+      current->texture =
+          textures.add(std::move(texture), uint64_t(info.st_dev), uint64_t(info.st_ino));
   }
 }
 

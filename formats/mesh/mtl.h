@@ -13,27 +13,38 @@ namespace svodag {
 
 struct MtlMaterial {
   LinearRgb kd{1.0f, 1.0f, 1.0f};
-  int32_t texture = -1;  // into the textures appended by readMtl
+  int32_t texture = -1;  // into MtlTextures::named, or -1
+  // Why its map_Kd cannot be read ("m.mtl:3: texture .../gone.png: No such
+  // file or directory"): thrown when a face uses the material, not before.
+  std::string textureFault;
 };
 
 // The textures the MTLs of one OBJ name: each image under each wrap mode
 // once, however many maps name it (a texture is read whole, and an MTL of a
 // million maps of one image must not read it a million times), however it
 // is spelled (t.png, ./t.png, a symlink to it: the same file, its device and
-// inode).
+// inode). Only those a face uses are listed, and so decoded: an unused
+// material's texture costs nothing.
 struct MtlTextures {
-  std::vector<TextureRef> list;
-  std::map<std::tuple<uint64_t, uint64_t, WrapMode, WrapMode>, int32_t> index;
+  struct Named {
+    TextureRef ref;
+    int32_t listed = -1;  // into `list` once a face uses it
+  };
+  std::vector<Named> named;      // every map_Kd's texture
+  std::vector<TextureRef> list;  // those used, in the order of first use
+  std::map<std::tuple<uint64_t, uint64_t, WrapMode, WrapMode>, int32_t> index;  // into `named`
   // The index of `texture` (the file of device `device`, inode `inode`) in
-  // `list`, added if it is new.
+  // `named`, added if it is new.
   int32_t add(TextureRef texture, uint64_t device, uint64_t inode);
+  // The index in `list` of named texture `n`, listed at its first use.
+  int32_t use(int32_t n);
 };
 
 // Reads the MTL at `path` into
 // `materials`, adding its textures to `textures`; a texture is resolved
 // against the MTL's folder (under `sideFilesUnder` unless it is empty:
-// side_files.h) and must be a readable regular file. Throws Error(Input)
-// naming the file and line.
+// side_files.h); one that is not a readable regular file is the material's
+// textureFault. Throws Error(Input) naming the file and line.
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
              MtlTextures& textures, const std::string& sideFilesUnder);
 

@@ -100,6 +100,8 @@ class ObjParser final : public IndexedMeshParser {
 
   void readFace(const char* p, const char* end, std::vector<int64_t>& polygon) {
     polygon.clear();
+    if (colour_ && material_ && !material_->textureFault.empty())
+      throwInputError(material_->textureFault);
     const bool textured = colour_ && material_ && material_->texture >= 0;
     surface_.uv.clear();
     for (p = text::skipBlanks(p, end); p < end && *p != '#'; p = text::skipBlanks(p, end)) {
@@ -115,7 +117,7 @@ class ObjParser final : public IndexedMeshParser {
     }
     surface_.coloured = colour_ && material_;
     surface_.colour = material_ ? material_->kd : LinearRgb{};
-    surface_.texture = textured ? material_->texture : -1;
+    surface_.texture = textured ? textures_.use(material_->texture) : -1;
   }
 
   // The texture coordinate that the corner at `corner` names after its '/' (p is past the vertex
@@ -126,7 +128,7 @@ class ObjParser final : public IndexedMeshParser {
         "face " + std::to_string(faceIndex_) + ": corner " + text::quoteWord(corner, end);
     if (p >= end || *p != '/' || !(++p, text::parseInt(p, end, written)))
       fail(what + " has no texture coordinate, and its material '" + materialName_ +
-           "' has a texture (" + textures_.list[size_t(material_->texture)].place + ")");
+           "' has a texture (" + textures_.named[size_t(material_->texture)].ref.place + ")");
     const int64_t count = int64_t(texCoords_.size());
     const int64_t index = written > 0 ? written - 1 : written < 0 ? count + written : -1;
     if (index < 0 || index >= count)

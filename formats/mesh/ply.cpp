@@ -454,7 +454,7 @@ class PlyParser final : public IndexedMeshParser {
     for (int c = 0; c < 3 && colourRead_; ++c) {
       const PlyProperty& p = e.properties[size_t(std::max(colour.property[c], 0))];
       if (colour.present() && (p.type == PlyType::Float32 || p.type == PlyType::Float64) &&
-          !(colour.raw[c] >= 0 && colour.raw[c] <= 1)) {
+          !isColourFraction(colour.raw[c])) {
         char value[32];
         std::snprintf(value, sizeof value, "%.9g", colour.raw[c]);
         throwInputError(path_ + ": " + e.name + " " + std::to_string(record_) + ": colour '" +

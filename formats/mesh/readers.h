@@ -39,6 +39,8 @@ TriangleMesh readDraco(const std::string& path);
 
 // Every message of malformed input: "scan.ply: face 12: ...".
 [[noreturn]] void throwInputError(const std::string& message);
+// A float colour channel past isColourFraction (surface_colour.h): "WHAT is 128, outside [0, 1]".
+[[noreturn]] void throwColourOutside(const std::string& what, double value);
 
 // No coordinate is NaN or infinite.
 inline bool isFinite(const Point3& p) {

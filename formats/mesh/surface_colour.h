@@ -22,6 +22,12 @@ uint8_t linearToSrgb8(float linear);
 // An 8-bit sRGB code decoded, from a table.
 float srgb8ToLinear(uint8_t code);
 
+// Whether a float colour channel read from a file is a fraction: [0, 1], and
+// past 1 by an exporter's rounding at most (0..255 written as floats, or a
+// negative, would be clamped to a silently wrong colour). NaN is not.
+inline constexpr double kColourSlack = 1e-6;
+inline bool isColourFraction(double value) { return value >= 0 && value <= 1 + kColourSlack; }
+
 // The largest image a mesh may use as a texture, for every reader of images.
 inline constexpr int64_t kMaxTextureSide = 65536;
 inline constexpr int64_t kMaxTextureTexels = int64_t{1} << 30;

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 
 #include "core/error.h"
 #include "formats/file_io.h"
@@ -15,6 +16,12 @@ void throwInputError(const std::string& message) {
   if (std::string changed = takeChangedFileOnThisThread(); !changed.empty())
     throw Error(ErrorKind::Io, changed);
   throw Error(ErrorKind::Input, message);
+}
+
+void throwColourOutside(const std::string& what, double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.9g", value);
+  throwInputError(what + " is " + text + ", outside [0, 1]");
 }
 
 MeshFormat meshFormatOf(const std::string& path) {
