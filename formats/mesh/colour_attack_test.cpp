@@ -504,6 +504,26 @@ TEST(MtlAttack, AnUnusedMaterialsTextureIsNeitherCheckedNorListed) {
             mtl + ":2: texture " + tempPath("gone.png") + ": No such file or directory");
 }
 
+TEST(MtlAttack, AKdOutsideZeroToOneIsAnErrorForTheFacesThatUseIt) {
+  // 0..255 written as floats, a negative: they were clamped (white, black) without a word.
+  writeFile("kd.mtl",
+            "newmtl wide\nKd 1 255 0\nnewmtl negative\nKd -0.5 0 0\n"
+            "newmtl round\nKd 1.0000005 0.5 0\nnewmtl unused\nKd 9 9 9\n");
+  const auto objUsing = [&](const std::string& name, const std::string& material) {
+    return writeFile(name, "mtllib " + tempPrefix() + "kd.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl " +
+                               material + "\nf 1 2 3\n");
+  };
+  EXPECT_EQ(streamError(objUsing("kd-wide.obj", "wide"), withColour()),
+            tempPath("kd.mtl") + ":2: Kd is 255, outside [0, 1]");
+  EXPECT_EQ(streamError(objUsing("kd-negative.obj", "negative"), withColour()),
+            tempPath("kd.mtl") + ":4: Kd is -0.5, outside [0, 1]");
+  // Within the slack of an exporter's rounding: read, as 1; the unused material's Kd is no fault.
+  auto stream = openTriangleStream(objUsing("kd-round.obj", "round"), withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{1, 0.5f, 0}));
+}
+
 TEST(MtlAttack, AnImageNamedByManyMapsIsOneTexture) {
   // A million map_Kd lines of one image must not read it a million times.
   const std::string image = writeFile("one.png", "not read by this test");

@@ -79,11 +79,15 @@ void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materi
     if (keyword != "Kd" && keyword != "map_Kd") continue;
     if (!current) throwInputError(where + ": " + std::string(keyword) + " before any newmtl");
     if (keyword == "Kd") {
+      current->kdFault.clear();
       for (float& c : current->kd) {
         double value = 0;
         p = text::skipBlanks(p, end);
         if (!text::parseDouble(p, end, value) || !std::isfinite(value))
           throwInputError(where + ": Kd needs 3 finite numbers");
+        // 0..255 written as floats would be clamped to white: refused, as other float colours.
+        if (!isColourFraction(value) && current->kdFault.empty())
+          current->kdFault = colourOutside(where + ": Kd", value);
         c = float(std::clamp(value, 0.0, 1.0));
       }
       continue;

@@ -14,9 +14,10 @@ namespace svodag {
 struct MtlMaterial {
   LinearRgb kd{1.0f, 1.0f, 1.0f};
   int32_t texture = -1;  // into MtlTextures::named, or -1
-  // Why its map_Kd cannot be read ("m.mtl:3: texture .../gone.png: No such
-  // file or directory"): thrown when a face uses the material, not before.
-  std::string textureFault;
+  // Why its Kd is no colour ("m.mtl:2: Kd is 255, outside [0, 1]") and why its
+  // map_Kd cannot be read ("m.mtl:3: texture .../gone.png: No such file or
+  // directory"): thrown when a face uses the material, not before.
+  std::string kdFault, textureFault;
 };
 
 // The textures the MTLs of one OBJ name: each image under each wrap mode
@@ -44,7 +45,7 @@ struct MtlTextures {
 // `materials`, adding its textures to `textures`; a texture is resolved
 // against the MTL's folder (under `sideFilesUnder` unless it is empty:
 // side_files.h); one that is not a readable regular file is the material's
-// textureFault. Throws Error(Input) naming the file and line.
+// textureFault, a Kd outside [0, 1] its kdFault. Throws Error(Input) naming the file and line.
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
              MtlTextures& textures, const std::string& sideFilesUnder);
 

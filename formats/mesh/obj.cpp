@@ -100,6 +100,7 @@ class ObjParser final : public IndexedMeshParser {
 
   void readFace(const char* p, const char* end, std::vector<int64_t>& polygon) {
     polygon.clear();
+    if (colour_ && material_ && !material_->kdFault.empty()) throwInputError(material_->kdFault);
     if (colour_ && material_ && !material_->textureFault.empty())
       throwInputError(material_->textureFault);
     const bool textured = colour_ && material_ && material_->texture >= 0;

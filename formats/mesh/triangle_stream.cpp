@@ -18,10 +18,14 @@ void throwInputError(const std::string& message) {
   throw Error(ErrorKind::Input, message);
 }
 
-void throwColourOutside(const std::string& what, double value) {
+std::string colourOutside(const std::string& what, double value) {
   char text[32];
   std::snprintf(text, sizeof text, "%.9g", value);
-  throwInputError(what + " is " + text + ", outside [0, 1]");
+  return what + " is " + text + ", outside [0, 1]";
+}
+
+void throwColourOutside(const std::string& what, double value) {
+  throwInputError(colourOutside(what, value));
 }
 
 MeshFormat meshFormatOf(const std::string& path) {
