@@ -36,11 +36,18 @@ class ServerTest : public ::testing::Test {
     std::ofstream(dir + "/inputs/mesh.ply") << "ply";
     std::ofstream(dir + "/root/broken.svdag")
         << "not a DAG, and long enough to be read as the header of one ......";
+    catalog = std::make_unique<Catalog>(dir + "/root");
+    startServer(RunnerConfig::kDefaultDiskReserve);
+  }
+  // (Re)starts the server and its runner, keeping the catalog.
+  void startServer(uint64_t diskReserveBytes) {
+    server.reset();
+    jobs.reset();
     RunnerConfig runner;
     runner.root = dir + "/root";
     runner.svodagBinary = "/bin/false";
+    runner.diskReserveBytes = diskReserveBytes;
     jobs = std::make_unique<JobRunner>(runner);
-    catalog = std::make_unique<Catalog>(dir + "/root");
     ServerConfig config;
     config.root = dir + "/root";
     config.inputs = dir + "/inputs";
@@ -170,19 +177,7 @@ TEST_F(ServerTest, AJobRecordThatFailsButNotForDiskIsNot507) {
 // build 507, naming the reserve: an upload by its declared length before its
 // body is read, a build from --inputs at once; neither leaves a file.
 TEST_F(ServerTest, BuildsThatWouldTakeTheDiskReserveAre507) {
-  server.reset();
-  jobs.reset();
-  RunnerConfig runner;
-  runner.root = dir + "/root";
-  runner.svodagBinary = "/bin/false";
-  runner.diskReserveBytes = uint64_t{1} << 62;  // more than any disk has free
-  jobs = std::make_unique<JobRunner>(runner);
-  ServerConfig config;
-  config.root = dir + "/root";
-  config.inputs = dir + "/inputs";
-  config.port = 0;
-  server = std::make_unique<Server>(config, *catalog, *jobs);
-  server->start();
+  startServer(uint64_t{1} << 62);  // a reserve more than any disk has free
   const Response upload =
       request("POST", "/v1/builds?format=ply", "ply upload", "Content-Type: text/plain\r\n");
   EXPECT_EQ(upload.status, 507u) << upload.body;
