@@ -99,7 +99,8 @@ int runPreview(const PreviewCommand& c) {
   // Changed in place since the catalogue validated it: its picture must not
   // be cached under the checksum of the bytes it replaced.
   if (hex64(file.contents().headerChecksum) != c.checksum) {
-    std::fprintf(stderr, "svodag: error: %s: changed since it was validated\n", c.name.c_str());
+    const Error changed(ErrorKind::Io, c.name + ": changed since it was validated");
+    std::fputs(failureReport(changed).c_str(), stderr);  // the CLI's one error line
     return service::kPreviewChangedExit;
   }
   crashPoint(
