@@ -76,6 +76,9 @@ gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
 add_test(NAME layering
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.sh ${PROJECT_SOURCE_DIR})
+# tests/test_lib.sh, which every shell test below sources.
+add_test(NAME test_lib
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test_lib_test.sh $<TARGET_FILE:svodag-serve>)
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME cli_attack

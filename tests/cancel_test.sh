@@ -10,9 +10,7 @@ set -euo pipefail
 set -m  # background jobs keep SIGINT (without job control bash ignores it for them)
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "cancel_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 
 build=("$svodag" build "$mesh" --depth 9 --tile-depth 6 --threads 2 --progress none)
 "${build[@]}" -o "$work/reference.svdag" 2>/dev/null
@@ -24,10 +22,7 @@ cancel() {
   shift 3
   (exec env SVODAG_CRASH_AT="$crash" "$@" 2>"$work/$name.err") &  # exec: $! is the command itself
   local pid=$!
-  until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-    kill -0 "$pid" 2>/dev/null || fail "$name: ended before it was held at $crash: $(cat "$work/$name.err")"
-    sleep 0.02
-  done
+  wait_stopped "$pid" "$name (SVODAG_CRASH_AT=$crash)" "$work/$name.err"
   kill "-$signal" "$pid"
   kill -CONT "$pid"
   set +e

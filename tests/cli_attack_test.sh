@@ -4,9 +4,7 @@
 #   tests/cli_attack_test.sh SVODAG_BINARY
 set -euo pipefail
 svodag=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "cli_attack_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 
 # expect CODE PATTERN ARGS...: svodag exits CODE and its stderr matches PATTERN.
 # The timeout only turns a hang (the defect) into a failure; every case ends in
@@ -187,10 +185,7 @@ expect 0 "limited.svdag: 303 triangles" build "$work/soup.obj" -o "$work/limited
 # both had checked at their start that the output did not exist).
 SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$work/soup.obj" -o "$work/twice.svdag" --depth 6 --work "$work/wa" 2>"$work/held.err" &
 pid=$!
-until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-  kill -0 "$pid" 2>/dev/null || fail "the first build ended before it was held: $(cat "$work/held.err")"
-  sleep 0.02
-done
+wait_stopped "$pid" "the first build" "$work/held.err"
 expect 0 "twice.svdag: 303 triangles .* at depth 7" build "$work/soup.obj" -o "$work/twice.svdag" --depth 7 --work "$work/wb"
 kill -CONT "$pid"
 code=0

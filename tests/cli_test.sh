@@ -4,9 +4,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "cli_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 
 # build, and the same build again gives the same bytes
 "$svodag" build "$mesh" -o "$work/a.svdag" --depth 8

@@ -5,9 +5,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "cluster_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 cd "$work"
 cp "$mesh" scan.ply
 
@@ -61,8 +59,7 @@ rm -rf w
 # The shard is held at its first built tile (not assumed to be still running).
 SVODAG_CRASH_AT=tile-built:1:stop "$svodag" tile --work w --shard 0/1 --threads 1 2>/dev/null &
 a=$!
-for _ in $(seq 3000); do [[ "$(ps -o stat= -p $a)" == T* ]] && break; sleep 0.1; done
-[[ "$(ps -o stat= -p $a)" == T* ]] || fail "the shard never stopped at its first tile"
+wait_stopped "$a" "the shard"
 set +e
 "$svodag" tile --work w --shard 0/1 2>err; same=$?
 "$svodag" merge --work w -o x.svdag 2>err2; merge=$?

@@ -5,10 +5,7 @@
 set -euo pipefail
 svodag=$1
 corpus=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "colour_file_test: FAIL: $*" >&2; exit 1; }
-exit_of() { set +e; "$@" >"$work/out" 2>"$work/err"; echo $?; set -e; }
+source "$(dirname "$0")/test_lib.sh"
 lossless=$corpus/valid-colour-lossless.svdag
 bounded=$corpus/valid-colour-bounded.svdag
 

@@ -6,9 +6,7 @@
 set -euo pipefail
 svodag=$1
 data=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "colour_memory_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 . "$(dirname "$0")/memory_bar_lib.sh"
 
 # The head scan's PLY (vertex colours) at depth 12 on one thread: its

@@ -7,13 +7,12 @@
 # beyond those kills it: the levels it keeps are not made again.
 #   tests/colour_merge_resume_test.sh SVODAG_BINARY DATA_DIR
 set -euo pipefail
-exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for each killed child is expected noise
 svodag=$1
 data=$2
 [ -f "$data/LeePerrySmith.ply" ] || { echo "colour_merge_resume_test: FAIL: no sample data in $data" >&2; exit 1; }
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "colour_merge_resume_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
+hide_kill_notices
 mesh=$data/LeePerrySmith.ply
 # 8 colour levels (0..7).
 grid=(--depth 7 --tile-depth 4 --threads 2 --memory 128M --progress none)

@@ -6,13 +6,12 @@
 #   tests/colour_resume_test.sh SVODAG_BINARY DATA_DIR
 # DATA_DIR holds LeePerrySmith.{obj,mtl,ply} and Map-COL.jpg (data/colour/lee-perry-smith).
 set -euo pipefail
-exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for each killed child is expected noise
 svodag=$1
 data=$2
 [ -f "$data/LeePerrySmith.obj" ] || { echo "colour_resume_test: FAIL: no sample data in $data" >&2; exit 1; }
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "colour_resume_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
+hide_kill_notices
 cp "$data/LeePerrySmith.obj" "$data/LeePerrySmith.mtl" "$data/Map-COL.jpg" "$dir/"
 cp "$dir/Map-COL.jpg" "$dir/texture.orig"  # to put back as it was (a new time: the bytes count)
 mesh=$dir/LeePerrySmith.obj
@@ -121,10 +120,7 @@ done
 rm -rf "$dir/held.svdag" "$dir/held.work"
 SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$mesh" "${grid[@]}" -o "$dir/held.svdag" --work "$dir/held.work" 2>"$dir/err" &
 pid=$!
-until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-  kill -0 "$pid" 2>/dev/null || fail "held: the build ended before it was held after the scan: $(cat "$dir/err")"
-  sleep 0.02
-done
+wait_stopped "$pid" "held: the build" "$dir/err"
 printf '\n' >>"$dir/Map-COL.jpg"
 kill -CONT "$pid"
 code=0

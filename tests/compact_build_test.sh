@@ -9,12 +9,11 @@
 #   tests/compact_build_test.sh SVODAG_BINARY MESH
 set -euo pipefail
 set -m  # background jobs keep their signals (the cancel below)
-exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for each killed child is expected noise
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "compact_build_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
+hide_kill_notices
 . "$(dirname "$0")/memory_bar_lib.sh"
 args=(build "$mesh" --depth 9 --progress none)
 
@@ -74,10 +73,7 @@ out="$dir/cancel.svdag"
 rm -rf "$out" "$dir/work"
 (exec env SVODAG_CRASH_AT=compact-level:3:stop "$svodag" "${cargs[@]}" -o "$out" --work "$dir/work" 2>"$dir/err") &
 pid=$!
-until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-  kill -0 "$pid" 2>/dev/null || fail "cancel: ended before it was held: $(cat "$dir/err")"
-  sleep 0.02
-done
+wait_stopped "$pid" "cancel: the build" "$dir/err"
 kill -TERM "$pid"
 kill -CONT "$pid"
 set +e

@@ -4,10 +4,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "compact_cli_test: FAIL: $*" >&2; exit 1; }
-exit_of() { set +e; "$@" >"$work/out" 2>"$work/err"; echo $?; set -e; }
+source "$(dirname "$0")/test_lib.sh"
 
 "$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8
 # plain -> compact -> plain gives the plain file back, byte for byte

@@ -5,10 +5,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "compact_render_test: FAIL: $*" >&2; exit 1; }
-exit_of() { set +e; "$@" >"$work/out" 2>"$work/err"; echo $?; set -e; }
+source "$(dirname "$0")/test_lib.sh"
 
 "$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8
 cat >"$work/scene.json" <<'JSON'

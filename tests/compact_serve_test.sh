@@ -10,8 +10,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=compact_serve_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 mkdir "$work/root"
 "$svodag" build "$mesh" -o "$work/plain.svdag" --depth 8 --progress none
@@ -96,4 +95,4 @@ PY
 done
 cmp -s "$work/avocado.png" "$work/cavocado.png" || fail "the compact file's preview differs from the plain file's"
 stop_server
-echo "$name: ok"
+echo "$test_name: ok"

@@ -6,24 +6,19 @@
 # tests/memory_test.sh); killed while it spills, the rerun gives the same bytes.
 #   tests/compact_spill_test.sh SVODAG_BINARY MESH
 set -euo pipefail
-exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for the killed build is expected noise
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "compact_spill_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
+hide_kill_notices
+source "$(dirname "$0")/memory_bar_lib.sh"
 args=(build "$mesh" --depth 13 --threads 2 --progress none --encoding compact)
 
 "$svodag" "${args[@]}" -o "$dir/ample.svdag" 2>/dev/null
 
-set +e
-/usr/bin/time -f "%M" -o "$dir/rss" "$svodag" "${args[@]}" --memory 64M -o "$dir/small.svdag" \
-  2>"$dir/err"; code=$?
-set -e
-[ $code -eq 0 ] || fail "the build with --memory 64M exited $code: $(cat "$dir/err")"
+kb=$(peak_kb "$dir" "$svodag" "${args[@]}" --memory 64M -o "$dir/small.svdag")
 cmp -s "$dir/small.svdag" "$dir/ample.svdag" || fail "the spilled build differs from the one in memory"
-kb=$(tail -1 "$dir/rss")
-[ "$kb" -le $((64 * 1024 * 11 / 10)) ] || fail "the build with --memory 64M peaked at $kb kB"
+within_bar "$kb" 64 "the build with --memory 64M"
 
 # Killed after the third level of the stage (the largest levels, spilled), then resumed.
 out="$dir/resumed.svdag"

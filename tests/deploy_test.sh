@@ -8,9 +8,8 @@
 #   tests/deploy_test.sh SVODAG_SERVE
 set -euo pipefail
 serve=$(readlink -f "$1")
-top=$(cd "$(dirname "$0")/.." && pwd)
+source "$(dirname "$0")/test_lib.sh"
 tools=$top/.tools/bin
-fail() { echo "deploy_test: FAIL: $*" >&2; exit 1; }
 checked=0
 unchecked=()
 
@@ -35,11 +34,10 @@ unchecked+=("docker build (no Docker engine here)")
 if command -v systemd-analyze >/dev/null; then
   # The unit as installed, but with the binary built here and a user that
   # exists (verify checks both).
-  unit=$(mktemp -d)/svodag-serve.service
+  unit=$work/svodag-serve.service
   sed "s|/usr/local/bin/svodag-serve|$serve|; s|^User=svodag|User=root|; s|^Group=svodag|Group=root|" \
     "$top/deploy/systemd/svodag-serve.service" >"$unit"
   systemd-analyze verify "$unit" || fail "systemd unit"
-  rm -rf "$(dirname "$unit")"
   for d in "User=svodag" "ProtectSystem=strict" "ReadWritePaths=" "NoNewPrivileges=yes" "CapabilityBoundingSet="; do
     grep -q "^$d" "$top/deploy/systemd/svodag-serve.service" || fail "the unit lacks $d"
   done

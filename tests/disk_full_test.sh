@@ -8,16 +8,15 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
 disk="$dir/disk"
 mkdir -p "$disk"
 if ! mount -t tmpfs -o size=10m tmpfs "$disk" 2>/dev/null; then
   echo "disk_full_test: SKIP: cannot mount a tmpfs here (needs root)"
-  rm -rf "$dir"
   exit 77
 fi
-trap 'umount "$disk" 2>/dev/null; rm -rf "$dir"' EXIT
-fail() { echo "disk_full_test: FAIL: $*" >&2; exit 1; }
+at_exit 'umount "$disk" 2>/dev/null'
 args=(build "$mesh" --depth 10 --tile-depth 6 --threads 2 --progress none)
 
 "$svodag" "${args[@]}" -o "$dir/reference.svdag" 2>/dev/null

@@ -9,9 +9,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=file_changed_test
-# work, the server pid, cleanup, fail, code, expect
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 # --- the build: the mesh cut short while the scan reads it ---------------------------
 cp "$mesh" "$work/scan.ply"
 SVODAG_CRASH_AT=file-mapped:1:stop "$svodag" build "$work/scan.ply" -o "$work/out.svdag" --depth 7 2>"$work/build.err" &

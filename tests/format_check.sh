@@ -4,15 +4,14 @@
 #   git ls-files '*.cpp' '*.h' | xargs clang-format -i
 set -euo pipefail
 src=${1:?usage: format_check.sh SOURCE_DIR}
+source "$(dirname "$0")/test_lib.sh"
 cd "$src"
 command -v clang-format >/dev/null || { echo "format_check: clang-format is missing (deploy/install-deps.sh)"; exit 1; }
 mapfile -t files < <(git ls-files '*.cpp' '*.h' '*.hpp' '*.cc')
 [ ${#files[@]} -gt 0 ] || { echo "format_check: no C++ files found under $src"; exit 1; }
-if ! clang-format --dry-run -Werror "${files[@]}" 2>/tmp/format_check.$$; then
-  grep -o '^[^:]*:[0-9]*' /tmp/format_check.$$ | sort -u | head -20
+if ! clang-format --dry-run -Werror "${files[@]}" 2>"$work/clang-format.err"; then
+  grep -o '^[^:]*:[0-9]*' "$work/clang-format.err" | sort -u | head -20
   echo "format_check: the files above are not formatted (run clang-format -i on them)"
-  rm -f /tmp/format_check.$$
   exit 1
 fi
-rm -f /tmp/format_check.$$
 echo "format_check: ${#files[@]} files formatted"

@@ -6,9 +6,7 @@
 set -euo pipefail
 svodag=$1
 make_sphere=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "gltf_memory_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 . "$(dirname "$0")/memory_bar_lib.sh"
 
 # 1.9 M triangles, 35 MB of buffers: read into a string and copied by

@@ -10,9 +10,8 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "limits_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
 # One thread: the tiles are built in one order, so the tile a limit stops at is known.
 args=(build "$mesh" --depth 8 --tile-depth 5 --threads 1 --progress none)
 expect() { # expect CODE MESSAGE COMMAND...: the exit code and stderr's exact last error line

@@ -1,5 +1,5 @@
-# Sourced by the tests that hold a build to its --memory (the caller
-# defines `fail`).
+# Sourced by the tests that hold a build to its --memory, after
+# test_lib.sh (fail).
 # peak_kb DIR COMMAND...: the command's peak RSS in kB (/usr/bin/time);
 # its output goes to DIR/out, and a failure fails the test with it.
 peak_kb() {

@@ -10,9 +10,7 @@ set -euo pipefail
 svodag=$1
 mesh=$2
 serve=$3
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "memory_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 
 . "$(dirname "$0")/memory_bar_lib.sh"
 

@@ -8,15 +8,13 @@
 set -euo pipefail
 serve=$1
 mesh=$2
-top=$(cd "$(dirname "$0")/.." && pwd)
+source "$(dirname "$0")/test_lib.sh"
 tools=$top/.tools/bin
 spec=$top/docs/openapi.yaml
 if [ ! -x "$tools/openapi-spec-validator" ] || [ ! -x "$tools/schemathesis" ]; then
   echo "openapi_test: skipped: no openapi-spec-validator or schemathesis in $tools (bash deploy/install-deps.sh installs them)" >&2
   exit 77
 fi
-name=openapi_test
-source "$(dirname "$0")/serve_lib.sh"
 
 "$tools/openapi-spec-validator" "$spec" || fail "docs/openapi.yaml is not a valid OpenAPI document"
 

@@ -4,8 +4,8 @@
 # machine), and CI runs exactly the README's test command.
 #   tests/readme_commands_test.sh SOURCE_DIR
 set -euo pipefail
+source "$(dirname "$0")/test_lib.sh"
 cd "$1"
-fail() { echo "readme_commands_test: FAIL: $*" >&2; exit 1; }
 main=$(grep -m1 -- '-o bunny.svdag' README.md) || fail "README.md has no main-job command"
 tests=$(grep -m1 -- 'ctest --test-dir build' README.md) || fail "README.md has no test command"
 case $main in

@@ -6,12 +6,11 @@
 # Points are named in the code with crashPoint() (core/crash_point.h):
 # SVODAG_CRASH_AT=NAME:N raises SIGKILL at the N-th pass through NAME.
 set -euo pipefail
-exec 2> >(grep -v ' Killed ' >&2)  # bash's notice for each killed child is expected noise
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "resume_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
+hide_kill_notices
 args=(build "$mesh" --depth 10 --tile-depth 6 --threads 2 --memory 64M --progress none)
 
 "$svodag" "${args[@]}" -o "$dir/reference.svdag" --work "$dir/reference.work" --keep-work 2>/dev/null
@@ -63,6 +62,7 @@ for point in "${points[@]}"; do
 done
 
 # Kills from outside at arbitrary moments, as a user or a scheduler does.
+lock_free() { [ ! -e "$1" ] || flock -n "$1" true; }
 for delay in 0.03 0.08 0.15 0.25; do
   out="$dir/out.svdag"
   work="$dir/work"
@@ -72,7 +72,7 @@ for delay in 0.03 0.08 0.15 0.25; do
   set -e
   # timeout can return before the killed build has exited and let go of the
   # work directory's lock (on a loaded machine): wait for the lock, not a time.
-  while [ -e "$work/lock" ] && ! flock -n "$work/lock" true; do sleep 0.05; done
+  wait_until "the killed build never let go of $work/lock" lock_free "$work/lock"
   if [ -e "$out" ]; then
     cmp -s "$out" "$dir/reference.svdag" || fail "kill after ${delay}s: a finished output differs"
     continue
@@ -133,10 +133,7 @@ held() {  # COMMAND...: builds held.ply, held at scan-done while COMMAND runs
   SVODAG_CRASH_AT=scan-done:1:stop "$svodag" build "$dir/held.ply" --depth 10 --tile-depth 6 --threads 2 --progress none \
     -o "$dir/held.svdag" 2>"$dir/err" &
   local pid=$!
-  until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-    kill -0 "$pid" 2>/dev/null || fail "held: the build ended before it was held after the scan: $(cat "$dir/err")"
-    sleep 0.02
-  done
+  wait_stopped "$pid" "held: the build" "$dir/err"
   "$@"
   kill -CONT "$pid"
   set +e

@@ -24,8 +24,7 @@ svodag=$1
 serve=$2
 mesh=$3
 make_lattice=$4
-name=serve_attack_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 root=$work/root
 mkdir -p "$root"
@@ -66,13 +65,7 @@ mkdir -p "$work/queue"
 SVODAG_CRASH_AT=tile-built:1:stop start_server --root "$work/queue" --max-builds 1 --max-queued 1 --build-threads 1
 [ "$(upload)" = 202 ] || fail "the first build was not accepted: $(cat "$work/body")"
 running=$(job_id)
-for _ in $(seq 3000); do
-  held=$(pgrep -f -- "--work $work/queue/.work/$running " || true)
-  [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && break
-  held=
-  sleep 0.1
-done
-[ -n "$held" ] || fail "the first build never stopped at its crash point"
+wait_held "$running" "$work/queue"
 [ "$(upload)" = 202 ] || fail "the second build was not queued: $(cat "$work/body")"
 waiting=$(job_id)
 status=$(upload)
@@ -91,14 +84,13 @@ s.sendall(b"POST /v1/builds?format=ply&depth=6 HTTP/1.1\r\nHost: x\r\nContent-Le
 s.recv(1)  # held open until killed
 PY
 holder=$!
-count_uploads() { ls -A "$work/queue/.uploads" | wc -l; }
-for _ in $(seq 3000); do [ "$(count_uploads)" = 2 ] && break; sleep 0.1; done
-[ "$(count_uploads)" = 2 ] || fail "the arriving upload was never stored: $(ls -A "$work/queue/.uploads")"
+uploads_are() { [ "$(ls -A "$work/queue/.uploads" | wc -l)" = "$1" ]; }
+wait_until "the arriving upload was never stored" uploads_are 2
 status=$(upload)
 [ "$status" = 503 ] || fail "a build while one upload arrives and --max-queued is 1: status $status, expected 503"
 kill "$holder"
 wait "$holder" || true
-for _ in $(seq 3000); do [ "$(count_uploads)" = 1 ] && break; sleep 0.1; done
+wait_until "the abandoned upload was never removed" uploads_are 1
 [ "$(upload)" = 202 ] || fail "no room after a waiting build was cancelled and an upload abandoned: $(cat "$work/body")"
 stop_server
 
@@ -150,7 +142,7 @@ except (BrokenPipeError, ConnectionResetError):
     sys.exit(0)
 sys.exit(0 if s.recv(65536).startswith(b"HTTP/1.1 413") else 1)
 PY
-[ -z "$(ls -A "$root/.uploads")" ] || fail "the refused chunked upload was kept: $(ls -A "$root/.uploads")"
+uploads_empty "the refused chunked upload was kept"
 stop_server
 
 # --- a job's end survives a server killed while it cleans up ---------------
@@ -164,12 +156,7 @@ broken=$(job_id)
 wait "$pid" && fail "the server was not killed at job-finish"
 pid=
 start_server --root "$work/jobs"
-for _ in $(seq 3000); do
-  expect 200 GET "/v1/builds/$broken"
-  grep -q '"state":"\(queued\|running\)"' "$work/body" || break
-  sleep 0.1
-done
-grep -q '"state":"failed"' "$work/body" || fail "the job after the restart: $(cat "$work/body"), expected failed"
+wait_for "$broken" failed  # after the restart
 grep -q 'upload.ply' "$work/body" || fail "the job's error does not name its input: $(cat "$work/body")"
 grep -qi 'no such file\|cannot open' "$work/body" && fail "the job ran again without its upload: $(cat "$work/body")"
 [ -z "$(ls -A "$work/jobs/.uploads" "$work/jobs/.work" 2>/dev/null | grep -v ':$' | grep -v '^$')" ] || fail "debris after the restart: $(ls -AR "$work/jobs/.uploads" "$work/jobs/.work")"

@@ -22,8 +22,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 colour=$3
-name=serve_colour_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 head=$colour/lee-perry-smith
 root=$work/root inputs=$work/inputs outside=$work/outside
@@ -40,19 +39,6 @@ upload() {
   job=
   status=$(code POST "/v1/builds?$1" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$2")
   if [ "$status" = 202 ]; then job=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"); fi
-}
-wait_for() { # wait_for ID STATE
-  for _ in $(seq 3000); do
-    expect 200 GET "/v1/builds/$1"
-    grep -q "\"state\":\"$2\"" "$work/body" && return 0
-    grep -q '"state":"\(failed\|done\)"' "$work/body" && fail "build $1: $(cat "$work/body"), expected $2"
-    sleep 0.1
-  done
-  fail "build $1 never reached $2: $(cat "$work/body")"
-}
-uploads_empty() { # removed when the request or the job ends, which may be just after the answer
-  for _ in $(seq 3000); do [ -z "$(ls -A "$root/.uploads")" ] && return 0; sleep 0.1; done
-  fail "$1: left in .uploads: $(ls -A "$root/.uploads")"
 }
 # same_dag ID FILE: the job's DAG is FILE, byte for byte
 same_dag() {
@@ -257,4 +243,4 @@ echo x >"$root/.uploads/upload-stale.d/sub/m.obj"
 serve_here
 [ -e "$root/.uploads/upload-stale.d" ] && fail "a stale unpacked folder was kept"
 stop_server
-echo "$name: ok"
+echo "$test_name: ok"

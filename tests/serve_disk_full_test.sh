@@ -34,21 +34,14 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=serve_disk_full_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 root=$work/root
 mkdir -p "$root"
 if ! mount -t tmpfs -o size=64m tmpfs "$root" 2>/dev/null; then
-  echo "$name: SKIP: cannot mount a tmpfs here (needs root)"
+  echo "$test_name: SKIP: cannot mount a tmpfs here (needs root)"
   exit 77
 fi
-trap 'cleanup_all' EXIT
-cleanup_all() {
-  if [ -n "$pid" ]; then kill -9 "$pid" 2>/dev/null || true; wait "$pid" 2>/dev/null || true; fi
-  pid=
-  umount -l "$root" 2>/dev/null || true
-  cleanup
-}
+at_exit 'umount -l "$root" 2>/dev/null'
 size=$(stat -c %s "$mesh")
 half=$((size / 2))
 # The reference: svodag build of the same file under an upload's name (upload.FORMAT).
@@ -60,19 +53,6 @@ cp "$mesh" "$work/ref/upload.ply"
 reserve=0
 serve_here() { start_server --root "$root" --max-upload 4M --build-threads 1 --disk-reserve "$reserve" "$@"; }
 job_of() { sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$1"; }
-wait_for() { # wait_for ID STATE: the job's status in $work/body
-  for _ in $(seq 3000); do
-    [ "$(code GET "/v1/builds/$1")" = 200 ] || fail "GET /v1/builds/$1: $(cat "$work/body")"
-    grep -q "\"state\":\"$2\"" "$work/body" && return 0
-    grep -q '"state":"\(failed\|done\|cancelled\)"' "$work/body" && fail "build $1: $(cat "$work/body"), expected $2"
-    sleep 0.1
-  done
-  fail "build $1 never reached $2: $(cat "$work/body")"
-}
-uploads_empty() {
-  for _ in $(seq 3000); do [ -z "$(ls -A "$root/.uploads")" ] && return 0; sleep 0.1; done
-  fail "$1: left in .uploads: $(ls -A "$root/.uploads")"
-}
 # held_build: an upload of the mesh whose build the server's SVODAG_CRASH_AT
 # stops; its job in $held_job, the build's pid in $build_pid.
 held_build() {
@@ -93,24 +73,17 @@ fill_leaving() {
   fill
   truncate -s "-$1" "$root/filler"
 }
-# gone PID: until the process has ended (a build let go that fails).
-gone() {
-  for _ in $(seq 3000); do kill -0 "$1" 2>/dev/null || return 0; sleep 0.1; done
-  fail "process $1 never ended"
-}
 # held_children N: the pids of the server's builds once N of them are
 # stopped at their crash point.
 held_children() {
-  for _ in $(seq 3000); do
-    local children stopped=0
-    children=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . || true)
-    for c in $children; do
-      [ "$(sed 's/.*) //' "/proc/$c/stat" 2>/dev/null | cut -d' ' -f1)" = T ] && stopped=$((stopped + 1))
-    done
-    [ "$stopped" -ge "$1" ] && { echo $children; return 0; }
-    sleep 0.1
-  done
-  fail "the server never held $1 builds"
+  wait_until "the server never held $1 builds" builds_held "$1"
+  echo $children
+}
+builds_held() { # N: the server's children in $children, N of them stopped
+  local c stopped=0
+  children=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . || true)
+  for c in $children; do [ "$(process_state "$c")" = T ] && stopped=$((stopped + 1)); done
+  [ "$stopped" -ge "$1" ]
 }
 # Raw clients on descriptors 10, 11, ...: open_upload FD QUERY FILE sends the
 # request and the first half of FILE, and returns once the server stored it.
@@ -125,13 +98,11 @@ open_upload() {
   before=$(ls "$root/.uploads" | wc -l)
   head -c $((length / 2)) "$file" >&"$fd"
   # Until a new upload file holds the half.
-  for _ in $(seq 3000); do
-    local stored
-    stored=$(find "$root/.uploads" -maxdepth 1 -type f -size "$((length / 2))c" | wc -l)
-    [ "$stored" -gt "$((${#held[@]}))" ] && { held+=("$fd"); return 0; }
-    sleep 0.1
-  done
-  fail "the server never stored the first half of an upload"
+  wait_until "the server never stored the first half of an upload" half_stored "$length"
+  held+=("$fd")
+}
+half_stored() { # LENGTH: one more upload file than $held holds LENGTH / 2 bytes
+  [ "$(find "$root/.uploads" -maxdepth 1 -type f -size "$(($1 / 2))c" | wc -l)" -gt "${#held[@]}" ]
 }
 held=()
 # finish_upload FD FILE: the rest of the body; the answer's status line and body in $work/answer
@@ -228,7 +199,7 @@ held_build
 short=$held_job
 fill
 kill -CONT "$build_pid"
-gone "$build_pid"
+wait_ended "$build_pid"
 # Room for the record, not for a retry of the build.
 fill_leaving $((256 * 1024))
 wait_for "$short" waiting_for_disk
@@ -280,7 +251,7 @@ for n in 1 2; do wait_for "${two[$n]}" running; done
 for b in $(held_children 2); do
   fill
   kill -CONT "$b"
-  gone "$b"
+  wait_ended "$b"
 done
 fill_leaving $((256 * 1024))
 for n in 1 2; do wait_for "${two[$n]}" waiting_for_disk; done
@@ -331,8 +302,8 @@ third=$(job_of "$work/body")
 fill_leaving $((reserve / 2))
 kill -CONT "$second_pid"
 wait_for "$second" done
-for _ in $(seq 3000); do grep -q "job $third waits to start: .*--disk-reserve of $reserve" "$work/serve.err" && break; sleep 0.1; done
-grep -q "job $third waits to start" "$work/serve.err" || fail "the queued job did not wait for the reserve: $(cat "$work/serve.err")"
+wait_line "$work/serve.err" "job $third waits to start: .*--disk-reserve of $reserve" \
+  "the queued job did not wait for the reserve"
 [ "$(code GET "/v1/builds/$third")" = 200 ] && grep -q '"state":"queued"' "$work/body" ||
   fail "a job started into the running build's reserve: $(cat "$work/body")"
 unfill
@@ -361,8 +332,7 @@ fill
 kill -CONT "$pid"
 [ "$(code GET "/v1/builds/$late")" = 200 ] || fail "the server stopped answering after a build ended on a full disk"
 grep -q '"state":"running"' "$work/body" || fail "a job whose end is not recorded: $(cat "$work/body")"
-for _ in $(seq 3000); do grep -q "its end is not recorded yet" "$work/serve.err" && break; sleep 0.1; done
-grep -q "its end is not recorded yet" "$work/serve.err" || fail "the server did not say why"
+wait_line "$work/serve.err" "its end is not recorded yet" "the server did not say why"
 unfill
 wait_for "$late" done
 [ "$(code GET "/v1/dags/$late")" = 200 ] && cmp -s "$work/body" "$work/reference.svdag" ||
@@ -403,7 +373,7 @@ again=$held_job
 kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 pid=
-gone "$build_pid"  # it dies with its server
+wait_ended "$build_pid"  # it dies with its server
 fill
 serve_here
 [ "$(code GET "/v1/builds/$again")" = 200 ] || fail "a server started again on a full disk: $(cat "$work/body")"
@@ -424,4 +394,4 @@ exec 10<&-
 serve_here
 uploads_empty "a server started again"
 stop_server
-echo "$name: ok"
+echo "$test_name: ok"

@@ -15,19 +15,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-work=$(mktemp -d)
-pids=()
-cleanup() {
-  for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
-  rm -rf "$work"
-}
-trap cleanup EXIT
-fail() {
-  echo "serve_files_test: FAIL: $*" >&2
-  for f in "$work"/serve*.err; do [ -f "$f" ] && sed "s|^|  $(basename "$f"): |" "$f" | tail -20 >&2; done
-  exit 1
-}
-source "$(dirname "$0")/poll_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 root=$work/root inputs=$work/inputs outside=$work/outside
 mkdir -p "$root" "$inputs" "$outside"
@@ -40,29 +28,21 @@ cp "$root/bunny.svdag" "$root/swap.svdag"
 # Debris a server that died left: a work directory no job owns.
 mkdir -p "$root/.work/0123456789abcdef/tiles"
 
-# start NAME [args...]: a server on a free port; $base_NAME, $pid_NAME
+# start NAME [args...]: a server on a free port, one of several at once;
+# $base_NAME, $pid_NAME (killed at exit with $pids)
 start() {
-  local name=$1 port=
-  shift
-  setsid "$serve" --root "$root" --inputs "$inputs" --port 0 --build-threads 1 --timeout 5 "$@" \
-    >"$work/serve-$name.out" 2>"$work/serve-$name.err" &
-  local pid=$!
+  launch_server "serve-$1" --root "$root" --inputs "$inputs" --build-threads 1 --timeout 5 "${@:2}"
   pids+=("$pid")
-  for _ in $(seq 3000); do
-    port=$(sed -n 's/.*listening on http:\/\/127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve-$name.out")
-    [ -n "$port" ] && break
-    kill -0 "$pid" 2>/dev/null || fail "server $name exited: $(cat "$work/serve-$name.err")"
-    sleep 0.1
-  done
-  [ -n "$port" ] || fail "server $name did not start"
-  printf -v "pid_$name" %s "$pid"
-  printf -v "base_$name" %s "http://127.0.0.1:$port"
+  printf -v "pid_$1" %s "$pid"
+  printf -v "base_$1" %s "$base"
+  pid=
 }
 stop() { # stop NAME
   local pid_var="pid_$1"
   kill -TERM "${!pid_var}"
   wait "${!pid_var}" || fail "server $1 did not stop cleanly"
 }
+# code, expect and wait_for here take the server's URL: two servers answer at once.
 # code URL [curl args...]: the status; body in $work/body
 code() {
   local url=$1
@@ -80,14 +60,12 @@ submit() { # submit BASE JSON: the new build's id
   expect 202 "$1/v1/builds" -H "Content-Type: application/json" -d "$2"
   sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"
 }
-wait_for() { # wait_for BASE ID STATE
-  for _ in $(seq 3000); do
-    expect 200 "$1/v1/builds/$2"
-    grep -q "\"state\":\"$3\"" "$work/body" && return 0
-    sleep 0.1
-  done
-  fail "build $2 never reached $3: $(cat "$work/body")"
+job_at() { # BASE ID STATE
+  expect 200 "$1/v1/builds/$2"
+  seen=$(cat "$work/body")
+  grep -q "\"state\":\"$3\"" "$work/body"
 }
+wait_for() { wait_until "build $2 never reached $3" job_at "$@"; } # wait_for BASE ID STATE
 no_server_paths() { # no_server_paths FILE WHAT
   grep -q -e "$work" -e /proc/self "$1" && fail "$2 names a server path: $(cat "$1")"
   return 0

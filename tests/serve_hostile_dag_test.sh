@@ -11,9 +11,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 corpus=$3
-name=serve_hostile_dag_test
-# work, the server pid, cleanup, fail, code, expect
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 root=$work/root
 mkdir -p "$root"
@@ -39,38 +37,32 @@ for id in "${!fault[@]}"; do
   done
 done
 
-# expect STATUS PATH: the body in $work/body
-expect() {
-  local got
-  got=$(curl -s -o "$work/body" -w '%{http_code}' "$base$2") || true
-  [ "$got" = "$1" ] || fail "GET $2: status $got, expected $1: $(cat "$work/body" 2>/dev/null)"
-}
 alive() {
   kill -0 "$pid" 2>/dev/null || fail "the server died ($1)"
-  expect 200 /healthz
+  expect 200 GET /healthz
 }
 
 # Twice: the crash came back at every restart.
 for run in 1 2; do
   start_server --root "$root"
-  expect 200 /v1/dags
+  expect 200 GET /v1/dags
   grep -q '"id":"good"' "$work/body" || fail "run $run: the good DAG is not listed: $(cat "$work/body")"
   for id in "${!fault[@]}"; do
     grep -q "\"id\":\"$id\"" "$work/body" && fail "run $run: the bad DAG $id is listed"
   done
   alive "run $run, after the listing"
-  expect 200 /v1/dags/good/meta
+  expect 200 GET /v1/dags/good/meta
   grep -q '"source":"make_corpus"' "$work/body" || fail "run $run: the good DAG's metadata: $(cat "$work/body")"
-  expect 200 /v1/dags/good
+  expect 200 GET /v1/dags/good
   cmp -s "$work/body" "$root/good.svdag" || fail "run $run: GET gave other bytes"
   for id in "${!fault[@]}"; do
     for path in "/v1/dags/$id" "/v1/dags/$id/meta"; do
-      expect 500 "$path"
+      expect 500 GET "$path"
       grep -qF "is not valid" "$work/body" && grep -qF "${fault[$id]}" "$work/body" ||
         fail "run $run: GET $path: the error does not name the fault: $(cat "$work/body")"
     done
   done
-  expect 200 /v1/dags
+  expect 200 GET /v1/dags
   alive "run $run, after the bad ids"
   kill "$pid"
   wait "$pid" 2>/dev/null || true

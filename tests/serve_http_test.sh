@@ -9,8 +9,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=serve_http_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 root=$work/root
 mkdir -p "$root" "$work/root2"  # root2: a second server's (one server per root)
@@ -73,12 +72,14 @@ serve_here --reuse-port
 first=$pid
 "$serve" --root "$work/root2" --port "$port" --reuse-port >"$work/second.out" 2>"$work/second.err" &
 second=$!
-for _ in $(seq 3000); do
-  grep -q "listening on" "$work/second.out" && break
-  kill -0 $second 2>/dev/null || break
-  sleep 0.1
-done
-grep -q "listening on" "$work/second.out" || fail "--reuse-port: the second server did not start: $(cat "$work/second.err")"
+second_listening() {
+  local alive=1
+  kill -0 "$second" 2>/dev/null || alive=0
+  grep -q "listening on" "$work/second.out" && return 0
+  [ "$alive" = 1 ] || fail "--reuse-port: the second server did not start: $(cat "$work/second.err")"
+  return 1
+}
+wait_until "--reuse-port: the second server did not start" second_listening
 kill -TERM $second
 wait $second || fail "the second server did not stop cleanly"
 pid=$first
@@ -178,13 +179,7 @@ expect 400 DELETE "/v1/builds/not*valid" "${auth[@]}"
 printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1 2\n' >"$work/broken.ply"
 expect 202 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/broken.ply"
 up=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
-for _ in $(seq 3000); do
-  expect 200 GET "/v1/builds/$up"
-  grep -q '"state":"failed"' "$work/body" && break
-  grep -q '"state":"done"' "$work/body" && fail "a broken upload was built"
-  sleep 0.1
-done
-grep -q '"state":"failed"' "$work/body" || fail "the broken upload never failed: $(cat "$work/body")"
+wait_for "$up" failed  # done: a broken upload was built
 grep -q "upload.ply" "$work/body" || fail "the upload's error does not name upload.ply: $(cat "$work/body")"
 if grep -q -e "$work" -e "$root" -e '\.uploads' "$work/body"; then fail "the upload's error shows a server path: $(cat "$work/body")"; fi
 for path in /v1/dags/bunny /v1/dags/bunny/meta; do

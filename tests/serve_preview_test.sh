@@ -12,8 +12,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=serve_preview_test
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 # hostile FILE: every child reference of every interior level set to
 # 0xFFFFFFFF in place (same inode, same size; checksums left as they were)
@@ -131,4 +130,4 @@ wait "$cli" || rc=$?
 [ "$rc" = 5 ] || fail "svodag render of a coloured DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
 grep -q "colour.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
 [ ! -e "$work/colour.png" ] || fail "a picture was written from a changed coloured DAG"
-echo "$name: ok"
+echo "$test_name: ok"

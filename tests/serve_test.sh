@@ -9,9 +9,7 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=serve_test
-# work, pid, cleanup, fail, start_server, code, header, expect, wait_stopped
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 root=$work/root inputs=$work/inputs outside=$work/outside
 mkdir -p "$root" "$inputs/sub" "$outside"
@@ -39,26 +37,6 @@ serve_here() { # NO_TOKEN=1: without --token-file
 }
 auth=(-H "Authorization: Bearer s3cret-token")
 json_error() { grep -q '"error"' "$work/body" || fail "no JSON error body: $(cat "$work/body")"; }
-wait_for() { # wait_for ID STATE
-  for _ in $(seq 3000); do
-    expect 200 GET "/v1/builds/$1"
-    grep -q "\"state\":\"$2\"" "$work/body" && return 0
-    grep -q '"state":"failed"' "$work/body" && [ "$2" != failed ] && fail "build $1 failed: $(cat "$work/body")"
-    sleep 0.1
-  done
-  fail "build $1 never reached $2: $(cat "$work/body")"
-}
-# wait_held ID: until the build of job ID has stopped at its crash point;
-# its pid in $held
-wait_held() {
-  held=
-  for _ in $(seq 3000); do
-    held=$(pgrep -f -- "--work $root/.work/$1 " || true)
-    [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && return 0
-    sleep 0.1
-  done
-  fail "the build of $1 never stopped at its crash point: $(curl -s "$base/v1/builds/$1")"
-}
 # Builds of a server started so stop at their first built tile.
 hold=tile-built:1:stop
 submit() { # submit JSON: the new build's id
@@ -206,9 +184,7 @@ head -c 3000000 /dev/urandom >"$work/big.bin"
 expect 413 POST "/v1/builds?format=ply&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$work/big.bin"
 json_error
 expect 400 POST "/v1/builds?format=xyz&depth=6" "${auth[@]}" -H "Content-Type: application/octet-stream" --data-binary "@$mesh"
-# Removed when the request ends, which may be just after the answer.
-for _ in $(seq 3000); do [ -z "$(ls "$root/.uploads")" ] && break; sleep 0.1; done
-[ -z "$(ls "$root/.uploads")" ] || fail "a refused upload was left behind"
+uploads_empty "a refused upload was left behind"
 
 # --- a failing build names its input ------------------------------------------------
 bad=$(submit '{"input": "bad.ply", "depth": 6}')
@@ -269,8 +245,7 @@ kill -9 "$pid"
 wait "$pid" 2>/dev/null || true
 pid=
 # The build dies with the server (PR_SET_PDEATHSIG): wait until it is gone.
-for _ in $(seq 3000); do kill -0 "$held" 2>/dev/null || break; sleep 0.1; done
-kill -0 "$held" 2>/dev/null && fail "the build outlived the killed server"
+wait_ended "$held" "the build outlived the killed server"
 serve_here
 wait_for "$big" done
 expect 200 GET "/v1/dags/$big"

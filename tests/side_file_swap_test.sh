@@ -11,10 +11,8 @@
 set -euo pipefail
 svodag=$1
 data=$2
-dir=$(mktemp -d)
-pid=
-trap '[ -n "$pid" ] && kill -KILL "$pid" 2>/dev/null; rm -rf "$dir"' EXIT
-fail() { echo "side_file_swap_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
 mkdir "$dir/in"
 cp "$data/LeePerrySmith.obj" "$data/LeePerrySmith.mtl" "$data/Map-COL.jpg" "$dir/in/"
 cp "$data/Map-COL.jpg" "$dir/secret.jpg"  # outside the folder of side files
@@ -31,10 +29,7 @@ held() {
   (exec env SVODAG_CRASH_AT=partition-done:1:stop "${build[@]}" -o "$dir/$name.svdag" \
     --work "$dir/$name.work" 2>"$dir/$name.err") &
   pid=$!
-  until [ "$(cut -d' ' -f3 "/proc/$pid/stat" 2>/dev/null)" = T ]; do
-    kill -0 "$pid" 2>/dev/null || fail "$name: the build ended before it was held: $(cat "$dir/$name.err")"
-    sleep 0.02
-  done
+  wait_stopped "$pid" "$name: the build" "$dir/$name.err"
   "$@"
   kill -CONT "$pid"
   code=0

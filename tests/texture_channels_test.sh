@@ -7,9 +7,7 @@
 #   tests/texture_channels_test.sh SVODAG
 set -euo pipefail
 svodag=$1
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "texture_channels_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 # peak_kb, within_bar
 source "$(dirname "$0")/memory_bar_lib.sh"
 command -v oiiotool >/dev/null || fail "oiiotool (openimageio-tools, deploy/install-deps.sh) is missing"

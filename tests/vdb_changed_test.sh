@@ -9,9 +9,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-name=vdb_changed_test
-# work, pid, cleanup, fail, wait_stopped, server_child
-source "$(dirname "$0")/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 "$svodag" build "$mesh" -o "$work/in.svdag" --depth 6 --threads 1 --progress none 2>/dev/null
 "$svodag" export --vdb "$work/in.svdag" "$work/good.vdb" 2>/dev/null
 size=$(stat -c %s "$work/good.vdb")

@@ -11,9 +11,7 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "vdb_loop_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
 "$svodag" build "$mesh" -o "$work/in.svdag" --depth 6 --threads 1 --progress none 2>/dev/null
 "$svodag" export --vdb "$work/in.svdag" "$work/in.vdb" 2>/dev/null
 # The same floor lets the file's own import through.

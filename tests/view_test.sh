@@ -10,21 +10,19 @@ set -euo pipefail
 svodag=$1
 serve=$2
 mesh=$3
-name=view_test
-here=$(cd "$(dirname "$0")" && pwd)
 for need in /usr/bin/chromium /usr/bin/chromedriver /usr/bin/node; do
   [ -x "$need" ] || { echo "view_test: skipped: no $need (bash deploy/install-deps.sh installs it)" >&2; exit 77; }
 done
 /usr/bin/python3 -c "import selenium, PIL, numpy" 2>/dev/null ||
   { echo "view_test: skipped: no python3-selenium, python3-pil or numpy (bash deploy/install-deps.sh)" >&2; exit 77; }
-source "$here/serve_lib.sh"
+source "$(dirname "$0")/test_lib.sh"
 
 mkdir -p "$work/root"
 "$svodag" build "$mesh" -o "$work/root/bunny.svdag" --depth 9 --threads 2 >/dev/null 2>&1 || fail "cannot build the bunny"
 # The head scan in colour (data/colour), and the bunny compact under each group.
-"$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head.svdag" --depth 10 --threads 2 \
+"$svodag" build "$top/data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head.svdag" --depth 10 --threads 2 \
   >/dev/null 2>&1 || fail "cannot build the head"
-"$svodag" build "$here/../data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head-bounded.svdag" --depth 8 --threads 2 \
+"$svodag" build "$top/data/colour/lee-perry-smith/LeePerrySmith.obj" -o "$work/root/head-bounded.svdag" --depth 8 --threads 2 \
   --colour-error 6 >/dev/null 2>&1 || fail "cannot build the head with bounded colour error"
 "$svodag" convert "$work/root/head.svdag" -o "$work/root/head-compact.svdag" --encoding compact >/dev/null 2>&1 ||
   fail "cannot convert the head to the compact encoding"
@@ -69,7 +67,7 @@ expect 200 GET /web/view.js
 expect 200 GET /web/trace.frag.glsl
 [[ "$(header Content-Type)" == "text/plain; charset=utf-8" ]] || fail "/web/trace.frag.glsl: Content-Type $(header Content-Type)"
 # Nothing in the scripts evaluates a string as code or keeps state in the browser.
-for f in "$here"/../service/web/*.js; do
+for f in "$top"/service/web/*.js; do
   grep -nE '\beval\(|new Function|set(Timeout|Interval)\( *["'\''`]|innerHTML|document\.cookie|localStorage' "$f" &&
     fail "$(basename "$f") evaluates strings as code or keeps state"
 done
@@ -99,8 +97,8 @@ for path in /web/passwd.js /web/fifo.js /web/folder.js /web/big.js /web/secret.t
 done
 expect 200 GET /web/view.js
 
-/usr/bin/node "$here/web_test.mjs" "$base" "$work/root" bunny head head-compact bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
-/usr/bin/python3 "$here/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
+/usr/bin/node "$tests_dir/web_test.mjs" "$base" "$work/root" bunny head head-compact bunny-compact8 bunny-compact48 || fail "the page's decoding (above)"
+/usr/bin/python3 "$tests_dir/view_test.py" "$base" "$svodag" "$work/root/bunny.svdag" bunny "$work" \
   "$work/root/head.svdag" head "$work/root/bunny-compact48.svdag" bunny-compact48 "$work/root/head-bounded.svdag" head-bounded head-compact ||
   fail "the page (above)"
 stop_server
