@@ -50,7 +50,9 @@ touch "$base/break-shard-1"
 submit "$base/work2" "$base/flaky"
 wait_for 300 "shards done" bash -c "[ -z \"\$(squeue -h -j $plan,$tiles -t PD,R,CG 2>/dev/null)\" ]"
 [[ "$(job_state "$tiles")" == *FAILED* ]] || fail "shard 1 did not fail: $(job_state "$tiles")"
-sleep 1
+# Slurm has judged the merge's afterok unmeetable: it will not run.
+wait_for 60 "the merge's dependency judged never satisfied" bash -c \
+  "squeue -h -j $merge -o %r | grep -q DependencyNeverSatisfied"
 [ ! -e "$base/work2/out.svdag" ] || fail "the merge ran after a failed shard"
 scancel "$merge"
 set +e
