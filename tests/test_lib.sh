@@ -177,7 +177,9 @@ job_in() { # ID STATE
 wait_for() { wait_until "build $1 never reached $2" job_in "$1" "$2"; }
 build_held() { # ID ROOT
   held=$(pgrep -f -- "--work $2/.work/$1 " || true)
-  [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]]
+  [ -n "$held" ] && [[ "$(ps -o stat= -p "$held" 2>/dev/null)" == T* ]] && return 0
+  seen=$(curl -s "$base/v1/builds/$1" || true)
+  return 1
 }
 # wait_held ID [ROOT]: until the build of job ID (its work directory under
 # ROOT, $root by default) stops at its crash point; its pid in $held.
