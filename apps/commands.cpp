@@ -12,7 +12,6 @@
 #include <new>
 
 #include "core/error.h"
-#include "core/io_error.h"
 
 namespace svodag {
 
@@ -136,7 +135,7 @@ std::string failureReport(const Error& e) {
   for (const char* c = e.what(); *c; ++c)
     report += *c == '\n' ? "\\n" : *c == '\r' ? "\\r" : std::string(1, *c);
   report += '\n';
-  if (diskFull(e))
+  if (e.diskFull())
     report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';
   return report;
 }

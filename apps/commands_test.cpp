@@ -5,21 +5,21 @@
 #include <cerrno>
 
 #include "core/error.h"
-#include "core/io_error.h"
 
 namespace svodag {
 namespace {
 
 TEST(FailureReport, AFullDiskOrQuotaOrTheFreeSpaceRefusalAddsItsKindLine) {
-  EXPECT_EQ(failureReport(IoError("t.bin: write failed at byte 4: x", ENOSPC)),
+  EXPECT_EQ(failureReport(Error(ErrorKind::Io, "t.bin: write failed at byte 4: x", ENOSPC)),
             "svodag: error: t.bin: write failed at byte 4: x\nsvodag: failure-kind: disk-full\n");
-  EXPECT_EQ(failureReport(IoError("t.bin: flush failed: y", EDQUOT)),
+  EXPECT_EQ(failureReport(Error(ErrorKind::Io, "t.bin: flush failed: y", EDQUOT)),
             "svodag: error: t.bin: flush failed: y\nsvodag: failure-kind: disk-full\n");
 }
 
 TEST(FailureReport, AnotherCauseHasNoKindLineWhateverItsMessageSays) {
   EXPECT_EQ(
-      failureReport(IoError("No space left on device.ply: cannot open: Permission denied", EACCES)),
+      failureReport(Error(ErrorKind::Io,
+                          "No space left on device.ply: cannot open: Permission denied", EACCES)),
       "svodag: error: No space left on device.ply: cannot open: Permission denied\n");
   // An I/O error without an errno (a file that changed while read).
   EXPECT_EQ(failureReport(Error(ErrorKind::Io, "in.ply: No space left on device")),
@@ -29,7 +29,7 @@ TEST(FailureReport, AnotherCauseHasNoKindLineWhateverItsMessageSays) {
 }
 
 TEST(FailureReport, ANewlineInAMessageCannotForgeTheKindLine) {
-  EXPECT_EQ(failureReport(IoError("a\nsvodag: failure-kind: disk-full\r", EACCES)),
+  EXPECT_EQ(failureReport(Error(ErrorKind::Io, "a\nsvodag: failure-kind: disk-full\r", EACCES)),
             "svodag: error: a\\nsvodag: failure-kind: disk-full\\r\n");
 }
 

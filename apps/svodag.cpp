@@ -173,7 +173,9 @@ int runBuild(const BuildOptions& build) {
 // --each: one build per input; a failed input is reported at the end and
 // the others go on (unless --strict).
 int runBuildEach(const BuildOptions& batch) {
-  std::filesystem::create_directories(batch.output);
+  std::error_code error;
+  std::filesystem::create_directories(batch.output, error);
+  if (error) throwIoError(batch.output, "cannot create the output folder", error);
   std::vector<std::string> failures;
   int worst = 0;
   for (const std::string& input : batch.inputs) {

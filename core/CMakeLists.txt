@@ -1,5 +1,6 @@
 add_library(svodag_core
   crash_point.cpp
+  error.cpp
   interrupter.cpp
   dag.cpp
   octree_index.cpp

@@ -3,15 +3,18 @@
 #include <signal.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
+
+#include "core/error.h"
 
 namespace svodag {
 
 namespace {
 
-enum class CrashMode { Kill, Stop, Throw, Spin };
+enum class CrashMode { Kill, Stop, Throw, Spin, Enospc };
 
 struct CrashSchedule {
   std::string name;
@@ -37,6 +40,8 @@ struct CrashSchedule {
       mode = CrashMode::Throw;
     else if (modeName == "spin")
       mode = CrashMode::Spin;
+    else if (modeName == "enospc")
+      mode = CrashMode::Enospc;
     else if (modeName != "kill")
       at = 0;  // a mode this build does not know: never act
   }
@@ -47,13 +52,15 @@ CrashSchedule& schedule() {
   return s;
 }
 
-}  // namespace
-
-void crashPoint(const char* name) {
+// Whether this call of `name` is the one the schedule acts at.
+bool scheduledNow(const char* name) {
   CrashSchedule& s = schedule();
-  if (s.at <= 0 || s.name != name) return;
-  if (s.calls.fetch_add(1) + 1 != s.at) return;
-  switch (s.mode) {
+  if (s.at <= 0 || s.name != name) return false;
+  return s.calls.fetch_add(1) + 1 == s.at;
+}
+
+void act(const char* name, CrashMode mode) {
+  switch (mode) {
     case CrashMode::Kill:
       ::raise(SIGKILL);
       break;
@@ -65,7 +72,23 @@ void crashPoint(const char* name) {
     case CrashMode::Spin:
       for (volatile unsigned long long turns = 0;; turns = turns + 1) {
       }
+    case CrashMode::Enospc:
+      throwIoError(std::string("crash point ") + name, "a write", ENOSPC);
   }
+}
+
+}  // namespace
+
+void crashPoint(const char* name) {
+  if (scheduledNow(name)) act(name, schedule().mode);
+}
+
+void crashPoint(const char* name, std::error_code& error) {
+  if (!scheduledNow(name)) return;
+  if (schedule().mode == CrashMode::Enospc)
+    error = std::error_code(ENOSPC, std::system_category());
+  else
+    act(name, schedule().mode);
 }
 
 }  // namespace svodag

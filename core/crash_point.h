@@ -7,10 +7,19 @@
 //         needs (it resumes on SIGCONT and dies on SIGKILL);
 //   throw throws std::runtime_error, an exception no caller expects;
 //   spin  loops for ever on the CPU, as a reader caught in a corrupt file's
-//         loop would (what a CPU time limit must end).
+//         loop would (what a CPU time limit must end);
+//   enospc fails as a system call on a full disk does: crashPoint(NAME) throws
+//         Error(Io) with ENOSPC; crashPoint(NAME, error) sets `error` to
+//         ENOSPC and returns, so that the caller's own check of the call's
+//         error code throws (what keeps the errno is then that code's).
 // Without the variable a call costs one relaxed load.
+#include <system_error>
+
 namespace svodag {
 
 void crashPoint(const char* name);
+// After a call that reports by an error code (std::filesystem): as
+// crashPoint(name), but enospc sets `error` instead of throwing.
+void crashPoint(const char* name, std::error_code& error);
 
 }  // namespace svodag

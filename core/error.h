@@ -2,8 +2,11 @@
 // One error type for the whole library. Library code never exits the process;
 // it throws svodag::Error with a message that names the file and the place,
 // and the command line maps the kind to a documented exit code.
+#include <cerrno>
 #include <stdexcept>
 #include <string>
+#include <string_view>
+#include <system_error>
 
 namespace svodag {
 
@@ -20,11 +23,37 @@ enum class ErrorKind {
 
 class Error : public std::runtime_error {
  public:
-  Error(ErrorKind kind, const std::string& message) : std::runtime_error(message), kind_(kind) {}
+  // `systemError`: the errno of the failed system call behind it (0: none), so
+  // that a full disk is told by its cause, never by the message's words (a
+  // file's name, a translated strerror). A rethrow that adds words keeps it.
+  Error(ErrorKind kind, const std::string& message, int systemError = 0)
+      : std::runtime_error(message), kind_(kind), systemError_(systemError) {}
   ErrorKind kind() const { return kind_; }
+  int systemError() const { return systemError_; }
+  // The disk (or the user's quota) had no room: ENOSPC or EDQUOT.
+  bool diskFull() const { return systemError_ == ENOSPC || systemError_ == EDQUOT; }
 
  private:
   ErrorKind kind_;
+  int systemError_;
 };
+
+// The errno an error code stands for (0 when it is of another category).
+int systemErrorOf(const std::error_code& error);
+
+// Error(Io) "WHERE: ACTION: <strerror(err)>", followed by " (WHEN_DISK_FULL)"
+// when err is ENOSPC, with err kept (Error::systemError). Every throw for a
+// failed system call, std::filesystem's error codes included, goes through it.
+[[noreturn]] void throwIoError(const std::string& where, const std::string& action, int err,
+                               std::string_view whenDiskFull = "the disk is full");
+[[noreturn]] void throwIoError(const std::string& where, const std::string& action,
+                               const std::error_code& error,
+                               std::string_view whenDiskFull = "the disk is full");
+
+// The CLI's last stderr line for a failure whose cause a program can act on
+// (docs/cli.md): "svodag: failure-kind: disk-full". svodag-serve reads it,
+// never the message's text, to tell a full disk (docs/robustness.md).
+inline constexpr std::string_view kFailureKindPrefix = "svodag: failure-kind: ";
+inline constexpr std::string_view kFailureKindDiskFull = "disk-full";
 
 }  // namespace svodag

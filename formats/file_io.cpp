@@ -15,17 +15,10 @@
 #include <memory>
 #include <vector>
 
+#include "core/crash_point.h"
 #include "core/error.h"
-#include "core/io_error.h"
 
 namespace svodag {
-
-void throwIoError(const std::string& where, const std::string& action, int err,
-                  std::string_view whenDiskFull) {
-  std::string message = where + ": " + action + ": " + std::strerror(err);
-  if (err == ENOSPC && !whenDiskFull.empty()) message += " (" + std::string(whenDiskFull) + ")";
-  throw IoError(message, err);
-}
 
 namespace {
 
@@ -157,6 +150,14 @@ uint64_t readFileInChunks(const std::string& path,
 }
 
 uint64_t fileChecksum(const std::string& path) { return InputFile(path).checksum(); }
+
+uint64_t fileBytes(const std::string& path) {
+  std::error_code error;
+  const uint64_t bytes = std::filesystem::file_size(path, error);
+  crashPoint("file-size", error);
+  if (error) throwIoError(path, "cannot read its size", error);
+  return bytes;
+}
 
 void readExactlyAt(int fd, const std::string& path, void* data, size_t bytes, uint64_t offset) {
   auto* p = static_cast<uint8_t*>(data);

@@ -11,13 +11,9 @@
 
 #include <sys/stat.h>
 
-namespace svodag {
+#include "core/error.h"  // throwIoError, which every reader and writer here throws by
 
-// Throws Error(Io) "WHERE: ACTION: <strerror(err)>", followed by
-// " (WHEN_DISK_FULL)" when err is ENOSPC. Shared by every reader and writer
-// that reports a failed system call.
-[[noreturn]] void throwIoError(const std::string& where, const std::string& action, int err,
-                               std::string_view whenDiskFull = "the disk is full");
+namespace svodag {
 
 // Opens a file to read it (O_CLOEXEC) and refuses anything but a regular
 // file, naming what it is: "PATH: not a regular file (a FIFO)". O_NONBLOCK
@@ -69,6 +65,10 @@ uint64_t readDescriptorInChunks(int fd, const std::string& path,
 
 // XXH3-64 of a whole file.
 uint64_t fileChecksum(const std::string& path);
+
+// A file's size, or Error(Io) with its errno (std::filesystem::file_size
+// throws filesystem_error, no Error). Crash point "file-size" (core/crash_point.h).
+uint64_t fileBytes(const std::string& path);
 
 // Hex of a 64-bit value (16 digits, checksums as JSON and ETags show them),
 // and back (throws Error(Format) naming `what`).

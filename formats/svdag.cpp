@@ -532,11 +532,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
     } else {
       // Its size now; its checksum while it is copied (read once).
       const bool isLeaf = level + 1 == levels.size();
-      std::error_code error;
-      const uint64_t length = std::filesystem::file_size(levels[level].file, error);
-      if (error)
-        throw Error(ErrorKind::Io,
-                    levels[level].file + ": cannot read its size: " + error.message());
+      const uint64_t length = fileBytes(levels[level].file);
       if (length % (isLeaf ? 8 : write.symmetryGroup ? 1 : 4) != 0)
         throw Error(ErrorKind::Internal,
                     path + ": level " + std::to_string(level) + " is not a whole number of words");

@@ -95,14 +95,32 @@ openvdb::Vec3SGrid::Ptr makeColourGrid(const openvdb::GridBase& mask, const Voxe
   return grid;
 }
 
-void writeGrid(const openvdb::GridPtrVec& grids, const std::string& path) {
-  try {
-    openvdb::io::File file(path);
-    file.write(grids);
-    file.close();
-  } catch (const openvdb::Exception& e) {
-    throw Error(ErrorKind::Io, path + ": OpenVDB could not write the grid: " + e.what());
+// io::File::write's own write (seekable: grid offsets, for a reader's random
+// access) into a stream of ours: File never checks its stream after the
+// grids, so a write that found the disk full went unseen.
+class GridFileWriter : public openvdb::io::Archive {
+ public:
+  openvdb::io::Archive::Ptr copy() const override {
+    return std::make_shared<GridFileWriter>(*this);
   }
+  void writeTo(std::ostream& out, const openvdb::GridPtrVec& grids) const {
+    Archive::write(out, grids, /*seekable=*/true);
+  }
+};
+
+// Writes `path`; errors name `shown` (the output a temporary `path` becomes).
+void writeGrid(const openvdb::GridPtrVec& grids, const std::string& path,
+               const std::string& shown) {
+  errno = 0;  // a failed stream says no errno: the system call's is read right after
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throwIoError(shown, "cannot create", errno != 0 ? errno : EIO);
+  try {
+    GridFileWriter().writeTo(out, grids);
+  } catch (const openvdb::Exception& e) {
+    throw Error(ErrorKind::Io, shown + ": OpenVDB could not write the grid: " + e.what(), errno);
+  }
+  out.close();
+  if (!out) throwIoError(shown, "cannot write the grid", errno != 0 ? errno : EIO);
 }
 
 template <class GridT>
@@ -160,20 +178,27 @@ void exportVdb(const VoxelSet& voxels, const WorldTransform& transform, const st
   else
     grids.push_back(makeGrid<openvdb::MaskGrid>(voxels, transform, gridName, path));
   if (!colours.empty()) grids.push_back(makeColourGrid(*grids[0], voxels, colours));
-  writeGrid(grids, temporary);
+  try {
+    writeGrid(grids, temporary, path);
+  } catch (...) {
+    std::error_code ignored;
+    std::filesystem::remove(temporary, ignored);  // a file cut short by a full disk
+    throw;
+  }
   // OpenVDB writes through a stream; flush its bytes to disk before the rename.
   const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
   const bool flushed = fd >= 0 && ::fsync(fd) == 0;
+  const int flushError = errno;
   if (fd >= 0) ::close(fd);
-  std::error_code ec;
+  std::error_code ec, ignored;
   if (!flushed) {
-    std::filesystem::remove(temporary, ec);
-    throw Error(ErrorKind::Io, path + ": cannot flush the written grid to disk");
+    std::filesystem::remove(temporary, ignored);
+    throwIoError(path, "cannot flush the written grid to disk", flushError);
   }
   std::filesystem::rename(temporary, path, ec);
   if (ec) {
-    std::filesystem::remove(temporary, ec);
-    throw Error(ErrorKind::Io, path + ": cannot rename the finished file into place");
+    std::filesystem::remove(temporary, ignored);
+    throwIoError(path, "cannot rename the finished file into place", ec);
   }
 }
 
@@ -182,9 +207,10 @@ VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
   auto grid = makeGrid<openvdb::MaskGrid>(voxels, transform, "svodag", scratchPath);
   VdbSizes sizes;
   sizes.memUsageBytes = grid->memUsage();
-  writeGrid({grid}, scratchPath);
-  sizes.fileBytes = std::filesystem::file_size(scratchPath);
-  std::filesystem::remove(scratchPath);
+  writeGrid({grid}, scratchPath, scratchPath);
+  sizes.fileBytes = fileBytes(scratchPath);
+  std::error_code ignored;
+  std::filesystem::remove(scratchPath, ignored);
   return sizes;
 }
 
@@ -192,7 +218,7 @@ VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
 //
 // The child sends records through a pipe: 'H' (the grid: depth, voxel size,
 // origin, name), 'K' (a chunk of voxel keys), then 'D' (done, the key count)
-// or 'E' (an Error: kind and message). The parent trusts none of it blindly:
+// or 'E' (an Error: kind, errno and message). The parent trusts none of it blindly:
 // sizes are bounded, and a child that dies or stops short is the file's fault.
 
 namespace {
@@ -695,12 +721,14 @@ uint64_t mappedBytes() {
   limitCpuSeconds(cpuSeconds);
   PipeWriter out(fd);
   int kind = 0;
+  int systemError = 0;
   std::string message;
   try {
     readGridInChild(path, gridName, memoryLimit, colourGrid, out);
     ::_exit(0);
   } catch (const Error& e) {
     kind = int(e.kind() == ErrorKind::Internal ? ErrorKind::Input : e.kind());
+    systemError = e.systemError();
     message = e.kind() == ErrorKind::Internal ? corrupt(path, e.what()) : e.what();
   } catch (const std::bad_alloc&) {
     kind = int(ErrorKind::Input);
@@ -713,6 +741,7 @@ uint64_t mappedBytes() {
   }
   out.value('E');
   out.value(int32_t(kind));
+  out.value(int32_t(systemError));
   out.text(message);
   ::_exit(0);
 }
@@ -839,12 +868,14 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
         if (sent != keys.size()) fault = "the key count";
         done = true;
       } else if (tag == 'E') {
-        int32_t kind = 0;
+        int32_t kind = 0, systemError = 0;
         std::string message;
-        if (!in.value(kind) || !in.text(message)) break;
+        if (!in.value(kind) || !in.value(systemError) || !in.text(message)) break;
         const bool knownKind = kind == int(ErrorKind::Usage) || kind == int(ErrorKind::Input) ||
                                kind == int(ErrorKind::Io);
-        childError = Error(knownKind ? ErrorKind(kind) : ErrorKind::Input, message);
+        // The errno only with an I/O error: a full disk is told by it (core/error.h).
+        childError = Error(knownKind ? ErrorKind(kind) : ErrorKind::Input, message,
+                           kind == int(ErrorKind::Io) ? systemError : 0);
       } else {
         fault = std::string("record '") + tag + "'";
       }

@@ -12,7 +12,6 @@
 #include <optional>
 
 #include "core/error.h"
-#include "core/io_error.h"
 #include "core/morton.h"
 #include "formats/file_io.h"
 #include "pipeline/build.h"
@@ -40,8 +39,8 @@ std::optional<uint64_t> freeBytes(const std::string& dir) {
 void checkFreeSpace(const std::string& dir, uint64_t needed, const std::string& stage) {
   const std::optional<uint64_t> free = freeBytes(dir);
   if (free && *free < needed)
-    throw IoError(
-        std::to_string(*free) + " bytes left on the file system of " + dir +
+    throw Error(
+        ErrorKind::Io, std::to_string(*free) + " bytes left on the file system of " + dir +
             ", the build needs about " + std::to_string(needed) + " more for " + stage +
             " (nothing finished was lost; free some space and run the same command again)",
         ENOSPC);  // the write it prevents would have failed so

@@ -1165,7 +1165,7 @@ void compactSpilling(int from, const std::vector<LevelSource>& plain,
 uint64_t levelBound(const LevelSource& level, uint64_t mapBytes, uint64_t waitingNodes,
                     uint64_t waitingBytes, uint64_t referenceBytes) {
   const uint64_t p = level.nodes;
-  const uint64_t w = (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
+  const uint64_t w = (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
   const uint64_t folded = 21 * p + 8 * (w > p ? w - p : 0);
   const uint64_t common = mapBytes + waitingBytes + referenceBytes + 5 * p + w / 4 + folded + 4096;
   const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 4 * p / 3 + 4));
@@ -1181,7 +1181,7 @@ uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
   uint64_t most = 0;
   for (const LevelSource& level : plain) {
     const uint64_t words =
-        (level.file.empty() ? level.bytes.size() : fs::file_size(level.file)) / 4;
+        (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
     most = std::max(most, 2 * (sizeof(FoldRecord) * level.nodes +
                                (sizeof(ChildReference) + sizeof(ResolvedChild)) * words));
   }

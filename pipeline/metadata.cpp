@@ -36,10 +36,7 @@ std::vector<SourceFile> sourcesOf(const std::vector<InputFile>& inputs) {
 std::vector<SourceFile> sourcesAt(const std::vector<std::string>& paths) {
   std::vector<SourceFile> sources;
   for (const std::string& path : paths) {
-    std::error_code error;
-    const auto bytes = std::filesystem::file_size(path, error);
-    if (error) throw Error(ErrorKind::Io, path + ": cannot read its size: " + error.message());
-    sources.push_back({path, bytes});
+    sources.push_back({path, fileBytes(path)});
   }
   return sources;
 }
@@ -55,7 +52,7 @@ uint64_t writeVoxels(const std::string& output, const VoxelSet& voxels,
     for (uint64_t n : dagNodesPerLevel(dag.view())) report->dagNodes += n;
   }
   writeSvdag(output, dag.view(), transform, metadataJson);
-  return std::filesystem::file_size(output);
+  return fileBytes(output);
 }
 
 std::string buildMetadata(const BuildOptions& options, const std::vector<SourceFile>& sources,

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
 #include "pipeline/build.h"
@@ -133,11 +134,13 @@ void adoptManifest(const WorkDir& work, Journal& journal, const std::string& bef
 
 std::string readText(const std::string& path) {
   std::error_code error;
-  if (!std::filesystem::exists(path, error) && !error) return "";
-  std::ifstream in(path, std::ios::binary);
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (error || in.bad() || !in.is_open())
-    throw Error(ErrorKind::Io, path + ": cannot read" + (error ? ": " + error.message() : ""));
+  const bool exists = std::filesystem::exists(path, error);
+  crashPoint("resume-read", error);
+  if (error) throwIoError(path, "cannot read", error);
+  if (!exists) return "";
+  // Read by system calls, not a stream: a failed read keeps its errno.
+  std::string text;
+  readFileInChunks(path, [&](const char* data, size_t bytes) { text.append(data, bytes); });
   return text;
 }
 

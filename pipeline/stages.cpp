@@ -565,7 +565,7 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
   const uint64_t plainBytes = [&] {
     uint64_t bytes = 0;
     for (const LevelSource& level : plain)
-      bytes += level.file.empty() ? level.bytes.size() : fs::file_size(level.file);
+      bytes += level.file.empty() ? level.bytes.size() : fileBytes(level.file);
     return bytes;
   }();
   // The compact levels are smaller than the plain ones they come from.
@@ -641,7 +641,7 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
                                  report.skippedTriangles, report.voxels),
                    write);
   crashPoint("output-renamed");
-  report.fileBytes = std::filesystem::file_size(c.options.output);
+  report.fileBytes = fileBytes(c.options.output);
   c.progress.advance();
   c.progress.endStage();
 }

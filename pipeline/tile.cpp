@@ -8,6 +8,7 @@
 #include "core/svo.h"
 #include "formats/svdag.h"
 #include "core/reduce.h"
+#include "formats/file_io.h"
 
 namespace svodag {
 
@@ -73,7 +74,7 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
   outcome.headerChecksum =
       writeSvdag(path, dag.view(), tileTransform, jsonText(meta),
                  {.flushToDisk = false, .afterSection = {}, .beforeRename = {}});
-  outcome.fileBytes = std::filesystem::file_size(path);
+  outcome.fileBytes = fileBytes(path);
   return outcome;
 }
 

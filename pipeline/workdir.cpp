@@ -16,7 +16,7 @@
 #include <sstream>
 
 #include "core/error.h"
-#include "core/io_error.h"
+#include "core/crash_point.h"
 #include "formats/file_io.h"
 
 namespace svodag {
@@ -41,9 +41,7 @@ std::string WorkDir::created(std::string root) {
   for (const std::string& folder : WorkLayout(root).folders()) {
     std::error_code error;
     fs::create_directories(folder, error);
-    if (error)
-      throw IoError(folder + ": cannot create the work directory: " + error.message(),
-                    error.value());
+    if (error) throwIoError(folder, "cannot create the work directory", error);
   }
   return root;
 }
@@ -141,7 +139,8 @@ void WorkDir::removeArtifacts() const {
   for (const std::string& folder : {binsFolder(), tilesFolder(), levelsFolder()}) {
     std::error_code error;
     fs::remove_all(folder, error);
-    if (error) throw Error(ErrorKind::Io, folder + ": cannot remove: " + error.message());
+    crashPoint("workdir-remove", error);
+    if (error) throwIoError(folder, "cannot remove", error);
     fs::create_directories(folder, error);
   }
 }
@@ -149,17 +148,20 @@ void WorkDir::removeArtifacts() const {
 void WorkDir::clearLevels() const {
   std::error_code error;
   fs::create_directories(levelsFolder(), error);
-  if (error) throw IoError(levelsFolder() + ": cannot create: " + error.message(), error.value());
+  if (error) throwIoError(levelsFolder(), "cannot create", error);
   std::vector<fs::path> stale;
-  for (const auto& entry : fs::directory_iterator(levelsFolder(), error)) {
-    const std::string name = entry.path().filename().string();
+  // increment(error), not ++: a failed read of the folder is an Error(Io), not filesystem_error.
+  for (fs::directory_iterator entry(levelsFolder(), error), end; !error && entry != end;
+       entry.increment(error)) {
+    const std::string name = entry->path().filename().string();
     // A colour level whole under its own name: the journal says whether it is reused.
-    if (!(name.starts_with("level-") && name.ends_with(".colour"))) stale.push_back(entry.path());
+    if (!(name.starts_with("level-") && name.ends_with(".colour"))) stale.push_back(entry->path());
   }
-  if (error) throw Error(ErrorKind::Io, levelsFolder() + ": cannot list: " + error.message());
+  crashPoint("workdir-list", error);
+  if (error) throwIoError(levelsFolder(), "cannot list", error);
   for (const fs::path& path : stale) {
     fs::remove_all(path, error);
-    if (error) throw Error(ErrorKind::Io, path.string() + ": cannot remove: " + error.message());
+    if (error) throwIoError(path.string(), "cannot remove", error);
   }
 }
 
@@ -212,8 +214,7 @@ Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
     // Cut the torn tail so that appends follow the last good line.
     std::error_code error;
     fs::resize_file(path_, good, error);
-    if (error && fs::exists(path_))
-      throw Error(ErrorKind::Io, path_ + ": cannot repair the journal: " + error.message());
+    if (error && fs::exists(path_)) throwIoError(path_, "cannot repair the journal", error);
   }
 }
 
@@ -242,7 +243,7 @@ void Journal::clear() {
   std::lock_guard guard(lock_);
   std::error_code error;
   fs::remove(path_, error);
-  if (error) throw Error(ErrorKind::Io, path_ + ": cannot remove: " + error.message());
+  if (error) throwIoError(path_, "cannot remove", error);
   entries_.clear();
 }
 

@@ -62,8 +62,9 @@ void writeImage(const Image& image, const std::string& path) {
   std::error_code error;
   std::filesystem::rename(temporary, path, error);
   if (error) {
-    std::filesystem::remove(temporary, error);
-    throw Error(ErrorKind::Io, path + ": cannot rename the image into place");
+    std::error_code ignored;
+    std::filesystem::remove(temporary, ignored);
+    throwIoError(path, "cannot rename the image into place", error);
   }
 }
 

@@ -141,8 +141,7 @@ OpenFile::~OpenFile() {
 
 Catalog::Catalog(std::string root) : root_(std::move(root)) {
   rootFd_ = ::open(root_.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (rootFd_ < 0)
-    throw Error(ErrorKind::Io, root_ + ": cannot open the root: " + std::strerror(errno));
+  if (rootFd_ < 0) throwIoError(root_, "cannot open the root", errno);
 }
 
 Catalog::~Catalog() { ::close(rootFd_); }

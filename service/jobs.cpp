@@ -22,7 +22,6 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
-#include "core/io_error.h"
 #include "service/paths.h"
 
 namespace svodag::service {
@@ -155,14 +154,13 @@ BuildRequest parseRequest(const std::string& text) {
 int lockRoot(const std::string& root, const std::string& dir) {
   const std::string path = dir + "/lock";
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_CLOEXEC, 0644);
-  if (fd < 0) throw Error(ErrorKind::Io, path + ": cannot open the lock: " + std::strerror(errno));
+  if (fd < 0) throwIoError(path, "cannot open the lock", errno);
   if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
     const int err = errno;
     char pid[32] = {};
     const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
     ::close(fd);
-    if (err != EWOULDBLOCK)
-      throw Error(ErrorKind::Io, path + ": cannot lock: " + std::strerror(err));
+    if (err != EWOULDBLOCK) throwIoError(path, "cannot lock", err);
     const std::string holder = n > 0 ? std::string(pid, size_t(n)) : std::string("?");
     throw Error(ErrorKind::Usage,
                 root + ": another svodag-serve (pid " + holder.substr(0, holder.find('\n')) +

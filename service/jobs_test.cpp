@@ -13,6 +13,8 @@
 #include <fstream>
 #include <functional>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "core/error.h"
 #include "tests/support/scratch_dir.h"
@@ -325,6 +327,36 @@ TEST_F(JobsTest, ABuildShortOfDiskWaitsForItWithItsWorkKept) {
   const std::string other = *jobs.submit(request());
   ASSERT_TRUE(reaches(jobs, other, JobState::Failed));
   EXPECT_TRUE(eventually([&] { return !fs::exists(dir + "/root/.work/" + other); }));
+}
+
+// The real svodag meeting a full disk where it clears its work directory or
+// reads its manifest (a crash point in mode enospc, core/crash_point.h):
+// the errno reaches its failure-kind line, and the job waits for disk.
+TEST_F(JobsTest, ARealBuildThatMeetsAFullDiskInItsWorkDirectoryWaitsForDisk) {
+  std::ofstream(dir + "/mesh.obj") << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+  const std::vector<std::pair<std::string, std::string>> places = {
+      {"workdir-remove", "/bins: cannot remove: No space left on device"},
+      {"resume-read", "/manifest.json: cannot read: No space left on device"}};
+  for (const auto& [point, message] : places) {
+    RunnerConfig c = config();
+    c.diskReserveBytes = uint64_t{1} << 60;  // no disk grows by that: the job stays waiting
+    c.svodagBinary = dir + "/svodag-" + point;
+    std::ofstream(c.svodagBinary) << "#!/bin/sh\nSVODAG_CRASH_AT=" << point << ":1:enospc exec '"
+                                  << SVODAG_CLI << "' \"$@\"\n";
+    fs::permissions(c.svodagBinary, fs::perms::owner_all);
+    JobRunner jobs(c);
+    jobs.start();
+    BuildRequest r = request();
+    r.inputPath = dir + "/mesh.obj";
+    r.inputName = "mesh.obj";
+    r.depth = 5;
+    const std::string id = *jobs.submit(r);
+    ASSERT_TRUE(reaches(jobs, id, JobState::WaitingForDisk))
+        << point << ": " << jobs.status(id)->error;
+    const std::string error = jobs.status(id)->error;
+    EXPECT_NE(error.find(".work/" + id + message), std::string::npos) << error;
+    EXPECT_TRUE(jobs.cancel(id));
+  }
 }
 
 TEST(JobStates, ShortOfDiskIsTheBuildsExitStatusAndItsFailureKindLine) {

@@ -1226,7 +1226,7 @@ static int listenOn(const ServerConfig& config) {
   const std::string where = config.host + ":" + std::to_string(config.port);
   const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
   if (fd < 0)
-    throw Error(ErrorKind::Io, "cannot open a socket: " + std::string(std::strerror(errno)));
+    throw Error(ErrorKind::Io, "cannot open a socket: " + std::string(std::strerror(errno)), errno);
   const int one = 1;
   // SO_REUSEADDR lets a restarted server bind past its old connections in
   // TIME_WAIT; on Linux it never lets two servers listen on one port.
@@ -1234,7 +1234,7 @@ static int listenOn(const ServerConfig& config) {
   if (config.reusePort && ::setsockopt(fd, SOL_SOCKET, SO_REUSEPORT, &one, sizeof one) != 0) {
     const int e = errno;
     ::close(fd);
-    throw Error(ErrorKind::Io, "--reuse-port: " + std::string(std::strerror(e)));
+    throw Error(ErrorKind::Io, "--reuse-port: " + std::string(std::strerror(e)), e);
   }
   if (::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
       ::listen(fd, SOMAXCONN) != 0) {
@@ -1243,8 +1243,9 @@ static int listenOn(const ServerConfig& config) {
     if (e == EADDRINUSE)
       throw Error(ErrorKind::Io, "cannot listen on " + where +
                                      ": address in use (another server listens there; --reuse-port "
-                                     "shares the port on purpose)");
-    throw Error(ErrorKind::Io, "cannot listen on " + where + ": " + std::strerror(e));
+                                     "shares the port on purpose)",
+                  e);
+    throw Error(ErrorKind::Io, "cannot listen on " + where + ": " + std::strerror(e), e);
   }
   return fd;
 }

@@ -69,8 +69,9 @@ target_link_libraries(svodag_tests PRIVATE SQLite::SQLite3 svodag_commands svoda
 # lanes_test.cpp instantiates render/lanes.h for __m256d (see render/CMakeLists.txt).
 set_source_files_properties(${PROJECT_SOURCE_DIR}/render/lanes_test.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
 target_compile_definitions(svodag_tests PRIVATE SVODAG_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  SVODAG_TEXTURE_READER="$<TARGET_FILE:svodag_texture_reader>")
-add_dependencies(svodag_tests svodag_texture_reader)
+  SVODAG_TEXTURE_READER="$<TARGET_FILE:svodag_texture_reader>"
+  SVODAG_CLI="$<TARGET_FILE:svodag>")  # service/jobs_test.cpp runs real builds
+add_dependencies(svodag_tests svodag_texture_reader svodag)
 include(GoogleTest)
 gtest_discover_tests(svodag_tests DISCOVERY_TIMEOUT 60)
 
@@ -115,6 +116,8 @@ add_test(NAME serve_disk_full
 set_tests_properties(serve_disk_full PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME serve_colour
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_colour_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/colour)
+add_test(NAME enospc
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/enospc_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME resume_after_kill
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resume_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME colour_resume_after_kill
