@@ -39,11 +39,11 @@ std::optional<uint64_t> freeBytes(const std::string& dir) {
 void checkFreeSpace(const std::string& dir, uint64_t needed, const std::string& stage) {
   const std::optional<uint64_t> free = freeBytes(dir);
   if (free && *free < needed)
-    throw Error(
-        ErrorKind::Io, std::to_string(*free) + " bytes left on the file system of " + dir +
-            ", the build needs about " + std::to_string(needed) + " more for " + stage +
-            " (nothing finished was lost; free some space and run the same command again)",
-        ENOSPC);  // the write it prevents would have failed so
+    throw Error(ErrorKind::Io,
+                std::to_string(*free) + " bytes left on the file system of " + dir +
+                    ", the build needs about " + std::to_string(needed) + " more for " + stage +
+                    " (nothing finished was lost; free some space and run the same command again)",
+                ENOSPC);  // the write it prevents would have failed so
 }
 
 // --max-disk: refuses a stage that would take the work directory, which

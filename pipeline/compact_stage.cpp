@@ -1180,8 +1180,7 @@ uint64_t levelBound(const LevelSource& level, uint64_t mapBytes, uint64_t waitin
 uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
   uint64_t most = 0;
   for (const LevelSource& level : plain) {
-    const uint64_t words =
-        (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
+    const uint64_t words = (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
     most = std::max(most, 2 * (sizeof(FoldRecord) * level.nodes +
                                (sizeof(ChildReference) + sizeof(ResolvedChild)) * words));
   }

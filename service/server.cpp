@@ -1241,9 +1241,10 @@ static int listenOn(const ServerConfig& config) {
     const int e = errno;
     ::close(fd);
     if (e == EADDRINUSE)
-      throw Error(ErrorKind::Io, "cannot listen on " + where +
-                                     ": address in use (another server listens there; --reuse-port "
-                                     "shares the port on purpose)",
+      throw Error(ErrorKind::Io,
+                  "cannot listen on " + where +
+                      ": address in use (another server listens there; --reuse-port "
+                      "shares the port on purpose)",
                   e);
     throw Error(ErrorKind::Io, "cannot listen on " + where + ": " + std::strerror(e), e);
   }
