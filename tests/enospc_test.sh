@@ -8,9 +8,8 @@
 set -euo pipefail
 svodag=$1
 mesh=$2
-dir=$(mktemp -d)
-trap 'rm -rf "$dir"' EXIT
-fail() { echo "enospc_test: FAIL: $*" >&2; exit 1; }
+source "$(dirname "$0")/test_lib.sh"
+dir=$work
 args=(build "$mesh" --depth 7 --tile-depth 5 --threads 1 --progress none)
 # full_disk POINT MESSAGE COMMAND...: with POINT failing as ENOSPC, COMMAND exits
 # 5 with the error line MESSAGE, and then the kind line.
