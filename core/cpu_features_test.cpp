@@ -1,5 +1,7 @@
 // One owner of the CPU-feature check: every code path that picks vector
-// lanes asks core/cpu_features.h, so the choice is made, and changed, once.
+// lanes asks core/cpu_features.h, and every function built several times
+// over (target_clones, an ifunc) takes its list of builds from there, so
+// the choice is made, and changed, once.
 #include "core/cpu_features.h"
 
 #include <gtest/gtest.h>
@@ -26,7 +28,9 @@ TEST(CpuFeatures, OnlyCpuFeaturesAsksTheProcessor) {
       text << in.rdbuf();
       const std::string s = text.str();
       if (s.find("__builtin_cpu_supports") != std::string::npos ||
-          s.find("cpuid.h") != std::string::npos || s.find("__get_cpuid") != std::string::npos)
+          s.find("cpuid.h") != std::string::npos || s.find("__get_cpuid") != std::string::npos ||
+          s.find("__builtin_cpu_is") != std::string::npos ||
+          s.find("target_clones") != std::string::npos || s.find("ifunc") != std::string::npos)
         askers.push_back(std::filesystem::relative(entry.path(), top).string());
     }
   std::sort(askers.begin(), askers.end());

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <mutex>
 
+#include "core/cpu_features.h"
 #include "core/error.h"
 #include "formats/mesh/side_files.h"
 #include "formats/texture_reader.h"
@@ -91,11 +92,9 @@ namespace {
   return out;
 }
 
-// Two builds, picked when the library loads: x86-64-v2 rounds (floor) in one
-// instruction where the baseline calls libm; no fused multiply-add, so every
-// number is the baseline's.
-__attribute__((target_clones("default", "arch=x86-64-v2"))) LinearRgb Texture::sample(
-    double u, double v, double level) const {
+// Two builds (core/cpu_features.h): x86-64-v2 rounds floor in one
+// instruction where the baseline calls libm; every number is the baseline's.
+SVODAG_BUILT_FOR_X86_64_V2 LinearRgb Texture::sample(double u, double v, double level) const {
   level = std::clamp(level, 0.0, double(levels_.size() - 1));
   const int lo = int(std::floor(level));
   const double t = level - lo;

@@ -10,6 +10,7 @@
 #include <emmintrin.h>
 #endif
 
+#include "core/cpu_features.h"
 #include "core/error.h"
 #include "core/free_vector.h"
 #include "pipeline/exact_predicates.h"
@@ -611,11 +612,11 @@ uint64_t colourWeight(double area) { return uint64_t(int64_t(area / kColourAreaU
 // it is computed"): one colour per column where the triangle lies over it,
 // split among the column's cells by the area the plane has in each. Every
 // number depends only on the triangle and the cell, not on the window.
-// Two builds, picked when the library loads: x86-64-v2 rounds (ceil, floor)
-// in one instruction where the baseline calls libm, and counts a brick's bits
-// with popcnt; it has no fused multiply-add, so every number is the baseline's.
-__attribute__((target_clones("default", "arch=x86-64-v2"))) void Voxelizer::colourTriangle(
-    const Vec3 v[3], const SurfaceColour& colour) {
+// Two builds (core/cpu_features.h): x86-64-v2 rounds ceil and floor in one
+// instruction where the baseline calls libm, and counts a brick's bits with
+// popcnt; every number is the baseline's.
+SVODAG_BUILT_FOR_X86_64_V2 void Voxelizer::colourTriangle(const Vec3 v[3],
+                                                          const SurfaceColour& colour) {
   const CellRange loop = intersect(touchedCells(v, gridSize_), window_);
   if (loop.empty()) return;
   const Vec3 n = cross(sub(v[1], v[0]), sub(v[2], v[0]));
@@ -783,13 +784,12 @@ void Voxelizer::addInVoxelUnits(const Vec3 v[3]) {
   }
 }
 
-// Three builds of the hot loop, picked when the library loads: SSE4.1 rounds
-// (ceil, floor) in one instruction where SSE2 needs eight, and x86-64-v3 has
-// AVX2 and fused multiply-adds. Fusing changes roundings, never voxels: every
+// Three builds of the hot loop (core/cpu_features.h): SSE4.1 rounds (ceil,
+// floor) in one instruction where SSE2 needs eight, and x86-64-v3 has AVX2
+// and fused multiply-adds. Fusing changes roundings, never voxels: every
 // decision is taken against an error bound far above either rounding, and
 // the ambiguous ones exactly, so each build gives `exact`'s voxels.
-__attribute__((target_clones("default", "arch=x86-64-v2", "arch=x86-64-v3"))) void
-Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
+SVODAG_BUILT_FOR_X86_64_V2_V3 void Voxelizer::conservative(const Vec3 v[3], bool exactOnly) {
   // `range` bounds the error estimates; `loop` (range within the window) bounds
   // the cells visited, so a window changes which cells are visited, never how
   // a cell is decided.
