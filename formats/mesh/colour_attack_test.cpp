@@ -42,17 +42,57 @@ std::string dataUri(const std::string& bytes) {
   return "data:application/octet-stream;base64," + base64(bytes);
 }
 
-// A glTF of one buffer (`bytes`, as a data URI) and the given top-level members.
-std::string gltfOf(const std::string& bytes, const std::string& members) {
-  return R"({"asset":{"version":"2.0"},)" + members + R"(,"buffers":[{"byteLength":)" +
-         std::to_string(bytes.size()) + R"(,"uri":")" + dataUri(bytes) + R"("}]})";
+// A buffer view's JSON object: `length` bytes of `buffer` from `offset`.
+std::string bufferView(uint64_t offset, uint64_t length, int buffer = 0) {
+  return R"({"buffer":)" + std::to_string(buffer) + R"(,"byteOffset":)" + std::to_string(offset) +
+         R"(,"byteLength":)" + std::to_string(length) + "}";
 }
 
-// One mesh of one triangle at accessor 0 (bufferView 0, the first 36 bytes).
-const std::string kOneMesh =
-    R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
-    R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])";
+// An accessor of three floats of `type` ("VEC3", "VEC2") in buffer view `view`.
+std::string floatAccessor(int view, const std::string& type) {
+  return R"({"bufferView":)" + std::to_string(view) +
+         R"(,"componentType":5126,"count":3,"type":")" + type + R"("})";
+}
+
+// A glTF's JSON, member by member: each array field holds the text of its
+// elements, and an empty one leaves the member out. By default the scene of
+// node 0 draws mesh 0, one triangle at accessor 0 (buffer view 0, the first
+// 36 bytes of buffer 0); buffer 0 is `bytes` as a data URI unless `buffers`
+// says otherwise. Every field has an initializer (`{}` too), so a designated
+// initializer may leave any out without -Wmissing-field-initializers.
+struct Gltf {
+  std::string bytes = kTriangle;
+  std::string members{};  // other top-level members, each followed by a comma
+  std::string scenes = R"({"nodes":[0]})";
+  std::string nodes = R"({"mesh":0})";
+  std::string meshes = R"({"primitives":[{"attributes":{"POSITION":0}}]})";
+  std::string accessors = floatAccessor(0, "VEC3");
+  std::string views = bufferView(0, 36);
+  std::string buffers{};
+
+  std::string json() const {
+    std::string text = R"({"asset":{"version":"2.0"},)" + members;
+    const std::string buffer = buffers.empty()
+                                   ? R"({"byteLength":)" + std::to_string(bytes.size()) +
+                                         R"(,"uri":")" + dataUri(bytes) + R"("})"
+                                   : buffers;
+    for (const auto& [name, elements] : {std::pair<std::string, std::string>{"scenes", scenes},
+                                         {"nodes", nodes},
+                                         {"meshes", meshes},
+                                         {"accessors", accessors},
+                                         {"bufferViews", views},
+                                         {"buffers", buffer}})
+      if (!elements.empty()) text += "\"" + name + "\":[" + elements + "],";
+    text.back() = '}';
+    return text;
+  }
+};
+
+// A buffer of `length` bytes in the file `name` beside the glTF.
+std::string bufferFile(uint64_t length, const std::string& name) {
+  return R"({"byteLength":)" + std::to_string(length) + R"(,"uri":")" + tempPrefix() + name +
+         R"("})";
+}
 
 std::string error(const std::string& name, const std::string& text) {
   return streamError(writeFile(name, text), withColour());
@@ -62,14 +102,11 @@ std::string error(const std::string& name, const std::string& text) {
 
 TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
   // 3 * 2^62 + 1 elements of 12 bytes: the byte count wraps to 12.
-  const std::string e = error(
-      "count.gltf",
-      gltfOf(
-          kTriangle,
-          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":4611686018427387905,"type":"VEC3"}],)"
-          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])"));
+  const std::string e =
+      error("count.gltf",
+            Gltf{.accessors = R"({"bufferView":0,"componentType":5126,"count":4611686018427387905,)"
+                              R"("type":"VEC3"})"}
+                .json());
   EXPECT_NE(e.find("count.gltf: mesh 0 primitive 0 POSITION: accessor 0: 4611686018427387905 "
                    "elements do not fit"),
             std::string::npos)
@@ -78,23 +115,18 @@ TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
 
 TEST(GltfAttack, ABufferViewOffsetThatWrapsIsRefused) {
   // The view's offset is 2^64 - 36: offset + length wraps to 0.
-  const std::string e = error(
-      "offset.gltf",
-      gltfOf(kTriangle,
-             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-             R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
-             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+  const std::string wraps = bufferView(18446744073709551580u, 36);
+  const std::string e = error("offset.gltf", Gltf{.views = wraps}.json());
   EXPECT_NE(e.find("offset.gltf: "), std::string::npos) << e;
   EXPECT_NE(e.find("buffer view 0"), std::string::npos) << e;
   const std::string draco = error(
       "draco-offset.gltf",
-      gltfOf(kTriangle,
-             R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-             R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"extensions":)"
-             R"({"KHR_draco_mesh_compression":{"bufferView":0,"attributes":{"POSITION":0}}}}]}],)"
-             R"("accessors":[{"componentType":5126,"count":3,"type":"VEC3"}],)"
-             R"("bufferViews":[{"buffer":0,"byteOffset":18446744073709551580,"byteLength":36}])"));
+      Gltf{.meshes =
+               R"({"primitives":[{"attributes":{"POSITION":0},"extensions":)"
+               R"({"KHR_draco_mesh_compression":{"bufferView":0,"attributes":{"POSITION":0}}}}]})",
+           .accessors = R"({"componentType":5126,"count":3,"type":"VEC3"})",
+           .views = wraps}
+          .json());
   EXPECT_NE(draco.find("draco-offset.gltf: mesh 0 primitive 0: KHR_draco_mesh_compression: buffer "
                        "view 0 lies outside its buffer"),
             std::string::npos)
@@ -108,15 +140,13 @@ TEST(GltfAttack, IndicesMustBeUnsignedIntegerScalars) {
        {std::string(R"({"bufferView":1,"componentType":5126,"count":3,"type":"SCALAR"})"),
         std::string(R"({"bufferView":1,"componentType":5125,"count":1,"type":"VEC3"})"),
         std::string(R"({"bufferView":1,"componentType":5122,"count":3,"type":"SCALAR"})")}) {
-    const std::string e = error(
-        "indices.gltf",
-        gltfOf(bytes,
-               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"indices":1}]}],)"
-               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)" +
-                   accessor +
-                   R"(],"bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                   R"({"buffer":0,"byteOffset":36,"byteLength":12}])"));
+    const std::string e =
+        error("indices.gltf",
+              Gltf{.bytes = bytes,
+                   .meshes = R"({"primitives":[{"attributes":{"POSITION":0},"indices":1}]})",
+                   .accessors = floatAccessor(0, "VEC3") + "," + accessor,
+                   .views = bufferView(0, 36) + "," + bufferView(36, 12)}
+                  .json());
     EXPECT_NE(e.find("indices.gltf: mesh 0 primitive 0 indices: accessor 1: indices must be "
                      "SCALAR unsigned bytes, shorts or ints"),
               std::string::npos)
@@ -127,11 +157,9 @@ TEST(GltfAttack, IndicesMustBeUnsignedIntegerScalars) {
 TEST(GltfAttack, NodesOfManyParentsAreInstancesCountedAndCyclesRefused) {
   // A node of four parents (Draco's CubeScaledInstances): drawn under each.
   const std::string shared =
-      writeFile("shared.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)"
-                                                 R"({"children":[1,2]},{"children":[3]},)"
-                                                 R"({"children":[3],"translation":[0,0,5]},)"
-                                                 R"({"mesh":0}],)" +
-                                                     kOneMesh));
+      writeFile("shared.gltf", Gltf{.nodes = R"({"children":[1,2]},{"children":[3]},)"
+                                             R"({"children":[3],"translation":[0,0,5]},{"mesh":0})"}
+                                   .json());
   const std::vector<Triangle> triangles = streamAll(shared, withColour());
   ASSERT_EQ(triangles.size(), 2u);
   EXPECT_EQ(triangles[1].v[0], (Point3{0, 0, 5}));
@@ -140,23 +168,19 @@ TEST(GltfAttack, NodesOfManyParentsAreInstancesCountedAndCyclesRefused) {
   for (int n = 0; n < 20; ++n)
     nodes += R"({"children":[)" + std::to_string(n + 1) + "," + std::to_string(n + 1) + "]},";
   nodes += R"({"mesh":0})";
-  const std::string e =
-      error("diamond.gltf",
-            gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
+  const std::string e = error("diamond.gltf", Gltf{.nodes = nodes}.json());
   EXPECT_NE(e.find("diamond.gltf: "), std::string::npos) << e;
   EXPECT_NE(e.find(": more than 1048576 node and primitive instances (nodes shared by several "
                    "parents multiply)"),
             std::string::npos)
       << e;
-  const std::string cycle = error(
-      "cycle.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],)"
-                                      R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" +
-                                          kOneMesh));
+  const std::string cycle =
+      error("cycle.gltf", Gltf{.nodes = R"({"children":[1]},{"children":[0],"mesh":0})"}.json());
   EXPECT_EQ(cycle, tempPath("cycle.gltf") + ": node 0 lies on a cycle");
   // Without scenes, nodes that are all someone's child are a cycle too.
-  const std::string rootless = error(
-      "rootless.gltf",
-      gltfOf(kTriangle, R"("nodes":[{"children":[1]},{"children":[0],"mesh":0}],)" + kOneMesh));
+  const std::string rootless =
+      error("rootless.gltf",
+            Gltf{.scenes = "", .nodes = R"({"children":[1]},{"children":[0],"mesh":0})"}.json());
   EXPECT_EQ(rootless, tempPath("rootless.gltf") + ": node 0 lies on a cycle");
 }
 
@@ -171,10 +195,7 @@ TEST(GltfAttack, JsonNestedTooDeepIsRefusedBeforeItOverflowsTheStack) {
   EXPECT_EQ(e, path + ": JSON byte 123: nested deeper than 64 arrays and objects");
   // 64 deep, strings with brackets and escaped quotes, reads.
   const std::string ok = std::string(61, '[') + R"("\"[[[[")" + std::string(61, ']');
-  EXPECT_EQ(streamError(writeFile("ok.gltf", gltfOf(kTriangle, R"("extras":)" + ok + "," +
-                                                                   R"("scenes":[{"nodes":[0]}],)"
-                                                                   R"("nodes":[{"mesh":0}],)" +
-                                                                   kOneMesh))),
+  EXPECT_EQ(streamError(writeFile("ok.gltf", Gltf{.members = R"("extras":)" + ok + ","}.json())),
             "");
   // The same in a .glb's JSON chunk.
   std::string json = R"({"asset":{"version":"2.0","extras":)" + deep + "}}";
@@ -193,17 +214,13 @@ namespace {
 // `accessor` adds to (or overrides) its members, `base` false drops its buffer view (zeros).
 std::string sparseGltf(const std::string& index, const std::string& accessor, bool base = true) {
   const std::string bytes = kTriangle + std::string("\2\0\0\0", 4) + floats({0, 0, 7});
-  return gltfOf(bytes, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-                       R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                       R"("accessors":[{)" +
-                           std::string(base ? R"("bufferView":0,)" : "") +
+  return Gltf{.bytes = bytes,
+              .accessors = "{" + std::string(base ? R"("bufferView":0,)" : "") +
                            R"("componentType":5126,"count":3,"type":"VEC3",)" + accessor +
                            R"("sparse":{"count":1,"indices":{"bufferView":1,"componentType":)" +
-                           index +
-                           R"(},"values":{"bufferView":2}}}],)"
-                           R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                           R"({"buffer":0,"byteOffset":36,"byteLength":4},)"
-                           R"({"buffer":0,"byteOffset":40,"byteLength":12}])");
+                           index + R"(},"values":{"bufferView":2}}})",
+              .views = bufferView(0, 36) + "," + bufferView(36, 4) + "," + bufferView(40, 12)}
+      .json();
 }
 
 }  // namespace
@@ -247,8 +264,7 @@ TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
   // A child is drawn under its parent, not once more on its own.
   const std::string path = writeFile(
       "noscene.gltf",
-      gltfOf(kTriangle,
-             R"("nodes":[{"children":[1],"translation":[5,0,0]},{"mesh":0}],)" + kOneMesh));
+      Gltf{.scenes = "", .nodes = R"({"children":[1],"translation":[5,0,0]},{"mesh":0})"}.json());
   const std::vector<Triangle> triangles = streamAll(path, withColour());
   ASSERT_EQ(triangles.size(), 1u);
   EXPECT_EQ(triangles[0].v[1], (Point3{6, 0, 0}));
@@ -257,15 +273,12 @@ TEST(GltfAttack, WithoutAScenesEveryRootNodeIsDrawnOnce) {
 TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
   // The error of a triangle whose COLOR_0 is `rgb`.
   const auto colouredBy = [&](const std::string& name, std::initializer_list<float> rgb) {
-    return error(
-        name,
-        gltfOf(kTriangle + floats(rgb),
-               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-               R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]}],)"
-               R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-               R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
-               R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-               R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+    return error(name,
+                 Gltf{.bytes = kTriangle + floats(rgb),
+                      .meshes = R"({"primitives":[{"attributes":{"POSITION":0,"COLOR_0":1}}]})",
+                      .accessors = floatAccessor(0, "VEC3") + "," + floatAccessor(1, "VEC3"),
+                      .views = bufferView(0, 36) + "," + bufferView(36, 36)}
+                     .json());
   };
   // Vertex 1's green is NaN.
   EXPECT_EQ(
@@ -283,15 +296,10 @@ TEST(GltfAttack, ColoursAndTextureCoordinatesThatAreNoNumbersAreErrors) {
 TEST(GltfAttack, ABaseColorFactorOutsideZeroToOneIsAnErrorNamingTheMaterial) {
   // The spec bounds baseColorFactor to [0, 1]: 1e300 and -5 were clamped without a word.
   const auto factored = [&](const std::string& factor) {
-    return gltfOf(
-        kTriangle,
-        R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-        R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},"material":1}]}],)"
-        R"("materials":[{},{"pbrMetallicRoughness":{"baseColorFactor":)" +
-            factor +
-            R"(}}],)"
-            R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
-            R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36}])");
+    return Gltf{.members = R"("materials":[{},{"pbrMetallicRoughness":{"baseColorFactor":)" +
+                           factor + "}}],",
+                .meshes = R"({"primitives":[{"attributes":{"POSITION":0},"material":1}]})"}
+        .json();
   };
   EXPECT_EQ(error("huge-factor.gltf", factored("[1e300,0.5,0.5,1]")),
             tempPath("huge-factor.gltf") +
@@ -309,30 +317,41 @@ TEST(GltfAttack, ABaseColorFactorOutsideZeroToOneIsAnErrorNamingTheMaterial) {
   EXPECT_EQ(streamAll(tempPath("huge-factor.gltf")).size(), 1u);
 }
 
-TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
-  // 70000 x 1 texels: stb_image would decode it; a texture has at most 65536 a side.
+namespace {
+
+// A PNG of `width` x `height` texels, `rgb` three bytes each.
+std::string pngOf(int width, int height, const uint8_t* rgb) {
   std::string png;
-  const std::vector<uint8_t> texels(70000 * 3, 128);
   stbi_write_png_to_func(
       [](void* context, void* data, int size) {
         static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
       },
-      &png, 70000, 1, 3, texels.data(), 70000 * 3);
+      &png, width, height, 3, rgb, width * 3);
+  return png;
+}
+
+// kTriangle with texture coordinates, textured by `image` (a JSON object); `views` adds buffer
+// views after the two of its accessors.
+std::string texturedTriangle(const std::string& image, const std::string& views) {
+  return Gltf{
+      .bytes = kTriangle + floats({0, 0, 1, 0, 0, 1}),
+      .members = R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
+                 R"("textures":[{"source":0}],"images":[)" +
+                 image + "],",
+      .meshes = R"({"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]})",
+      .accessors = floatAccessor(0, "VEC3") + "," + floatAccessor(1, "VEC2"),
+      .views = bufferView(0, 36) + "," + bufferView(36, 24) + views}
+      .json();
+}
+
+}  // namespace
+
+TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
+  // 70000 x 1 texels: stb_image would decode it; a texture has at most 65536 a side.
+  const std::string png = pngOf(70000, 1, std::vector<uint8_t>(70000 * 3, 128).data());
   const std::string bytes = kTriangle + floats({0, 0, 1, 0, 0, 1});
-  const std::string e = error(
-      "wide.gltf",
-      gltfOf(
-          bytes,
-          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
-          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
-          R"("textures":[{"source":0}],"images":[{"uri":")" +
-              dataUri(png) +
-              R"("}],)"
-              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
-              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-              R"({"buffer":0,"byteOffset":36,"byteLength":24}])"));
+  const std::string e =
+      error("wide.gltf", texturedTriangle(R"({"uri":")" + dataUri(png) + R"("})", ""));
   EXPECT_NE(e.find("wide.gltf: "), std::string::npos) << e;
   EXPECT_NE(e.find("image 0"), std::string::npos) << e;
   EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
@@ -341,30 +360,23 @@ TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
 TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
   // KHR_texture_transform (Khronos' TextureTransformTest, SheenCloth): ignored, every colour
   // would be wrong. Offset (0.5, 0), rotation pi/2, scale (2, 1), on TEXCOORD_1 by the extension.
-  std::string png;
-  const uint8_t texels[3] = {255, 0, 0};
-  stbi_write_png_to_func(
-      [](void* context, void* data, int size) {
-        static_cast<std::string*>(context)->append(static_cast<const char*>(data), size_t(size));
-      },
-      &png, 1, 1, 3, texels, 3);
+  const uint8_t red[3] = {255, 0, 0};
+  const std::string png = pngOf(1, 1, red);
   const std::string path = writeFile(
       "transform.gltf",
-      gltfOf(
-          kTriangle + floats({9, 9, 9, 9, 9, 9}) + floats({0, 0, 1, 0, 0, 1}),
-          R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1,"TEXCOORD_1":2},"material":0}]}],)"
-          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0,)"
-          R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0],"rotation":1.5707963267948966,"scale":[2,1],"texCoord":1}}}}}],)"
-          R"("textures":[{"source":0}],"images":[{"uri":")" +
-              dataUri(png) +
-              R"("}],)"
-              R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-              R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"},)"
-              R"({"bufferView":2,"componentType":5126,"count":3,"type":"VEC2"}],)"
-              R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-              R"({"buffer":0,"byteOffset":36,"byteLength":24},)"
-              R"({"buffer":0,"byteOffset":60,"byteLength":24}])"));
+      Gltf{
+          .bytes = kTriangle + floats({9, 9, 9, 9, 9, 9}) + floats({0, 0, 1, 0, 0, 1}),
+          .members =
+              R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0,)"
+              R"("extensions":{"KHR_texture_transform":{"offset":[0.5,0],"rotation":1.5707963267948966,"scale":[2,1],"texCoord":1}}}}}],)"
+              R"("textures":[{"source":0}],"images":[{"uri":")" +
+              dataUri(png) + R"("}],)",
+          .meshes =
+              R"({"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1,"TEXCOORD_1":2},"material":0}]})",
+          .accessors = floatAccessor(0, "VEC3") + "," + floatAccessor(1, "VEC2") + "," +
+                       floatAccessor(2, "VEC2"),
+          .views = bufferView(0, 36) + "," + bufferView(36, 24) + "," + bufferView(60, 24)}
+          .json());
   auto stream = openTriangleStream(path, withColour());
   std::vector<Triangle> part;
   ASSERT_EQ(stream->next(part, 8), 1u);
@@ -377,28 +389,6 @@ TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
       EXPECT_NEAR(s.uv[size_t(k)][size_t(a)], expected[size_t(k)][size_t(a)], 1e-6)
           << "corner " << k << " axis " << a;
 }
-
-namespace {
-
-// kTriangle with texture coordinates, textured by `image` (a JSON object); `views` adds buffer
-// views after the two of its accessors.
-std::string texturedTriangle(const std::string& image, const std::string& views) {
-  return gltfOf(
-      kTriangle + floats({0, 0, 1, 0, 0, 1}),
-      R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":0}]}],)"
-      R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}}],)"
-      R"("textures":[{"source":0}],"images":[)" +
-          image +
-          "],"
-          R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-          R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC2"}],)"
-          R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-          R"({"buffer":0,"byteOffset":36,"byteLength":24})" +
-          views + "]");
-}
-
-}  // namespace
 
 TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
   // Lantern.gltf without its Lantern_baseColor.png: "could not be decoded" named no file.
@@ -414,10 +404,7 @@ TEST(GltfAttack, AnImageThatIsMissingIsNamedWithItsCause) {
 TEST(GltfAttack, ABufferOrImageThatIsAFifoIsRefusedNotWaitedFor) {
   const std::string fifo = tempPath("buffer.fifo");
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
-  const std::string e = error(
-      "fifo.gltf", R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" +
-                       kOneMesh + R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() +
-                       R"(buffer.fifo"}]})");
+  const std::string e = error("fifo.gltf", Gltf{.buffers = bufferFile(36, "buffer.fifo")}.json());
   EXPECT_NE(e.find("not a regular file"), std::string::npos) << e;
   EXPECT_NE(e.find("buffer.fifo"), std::string::npos) << e;
 }
@@ -601,10 +588,9 @@ std::string glbOf(std::string json, const std::string& bin) {
   return glb + chunks;
 }
 
-// kOneMesh's glTF JSON with its buffer in a GLB's BIN chunk.
+// The default Gltf's JSON with its buffer in a GLB's BIN chunk.
 std::string oneMeshGlbJson(size_t byteLength) {
-  return R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh +
-         R"(,"buffers":[{"byteLength":)" + std::to_string(byteLength) + "}]}";
+  return Gltf{.buffers = R"({"byteLength":)" + std::to_string(byteLength) + "}"}.json();
 }
 
 // Bytes now resident in this process (/proc/self/statm), not its peak.
@@ -661,10 +647,8 @@ TEST(GltfAttack, AnImageBufferViewOutsideItsBufferIsRefused) {
 TEST(GltfAttack, AJsonLargerThanTheMemoryBudgetIsRefusedBeforeItIsParsed) {
   ReadOptions small;
   small.vertexMemoryBudget = 1;  // the floor: 1 MiB of JSON
-  const std::string big = gltfOf(kTriangle, R"("extras":")" + std::string(1 << 20, 'x') +
-                                                R"(","scenes":[{"nodes":[0]}],)"
-                                                R"("nodes":[{"mesh":0}],)" +
-                                                kOneMesh);
+  const std::string big =
+      Gltf{.members = R"("extras":")" + std::string(1 << 20, 'x') + R"(",)"}.json();
   const std::string path = writeFile("big.gltf", big);
   EXPECT_EQ(streamError(path, small),
             path + ": its JSON is " + std::to_string(big.size()) +
@@ -681,9 +665,8 @@ TEST(GltfAttack, AJsonOfManySmallValuesIsBoundedByWhatTheyTakeInMemory) {
   small.vertexMemoryBudget = 1;  // the floor: 1 MiB
   std::string numbers = "0";
   for (int i = 1; i < 10000; ++i) numbers += ",0";
-  const std::string scene = R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh;
   std::string path =
-      writeFile("numbers.gltf", gltfOf(kTriangle, R"("extras":[)" + numbers + "]," + scene));
+      writeFile("numbers.gltf", Gltf{.members = R"("extras":[)" + numbers + "],"}.json());
   EXPECT_EQ(streamError(path, small),
             path +
                 ": its JSON holds more than 8192 values, which in memory (about 128 bytes "
@@ -691,8 +674,7 @@ TEST(GltfAttack, AJsonOfManySmallValuesIsBoundedByWhatTheyTakeInMemory) {
                 "of --memory)");
   std::string materials = "{}";
   for (int i = 1; i < 1000; ++i) materials += ",{}";
-  path =
-      writeFile("materials.gltf", gltfOf(kTriangle, R"("materials":[)" + materials + "]," + scene));
+  path = writeFile("materials.gltf", Gltf{.members = R"("materials":[)" + materials + "],"}.json());
   const std::string e = streamError(path, small);
   EXPECT_EQ(e.rfind(path + ": its 1000 materials take ", 0), 0u) << e;
   EXPECT_NE(e.find(" bytes in memory, which with the rest of the model is more than the 1048576 "
@@ -711,9 +693,7 @@ TEST(GltfAttack, ANodeSharedByEveryLevelCostsNoMemoryPerInstance) {
                                std::to_string(level + 1) + "]"
                          : "") +
              "}";
-  const std::string path = writeFile(
-      "shared-levels.gltf",
-      gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[)" + nodes + "]," + kOneMesh));
+  const std::string path = writeFile("shared-levels.gltf", Gltf{.nodes = nodes}.json());
   const uint64_t before = residentBytes();
   auto stream = openTriangleStream(path);
   // Listed, the 524 287 instances held about 240 MB.
@@ -750,10 +730,8 @@ TEST(GltfAttack, AGlbTruncatedWhileItIsReadIsAnIoError) {
 
 TEST(GltfAttack, ABinTruncatedWhileItIsReadIsAnIoError) {
   const std::string bin = writeFile("shrinks.bin", kTriangle);
-  const std::string path = writeFile(
-      "shrinks-bin.gltf",
-      R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)" + kOneMesh +
-          R"(,"buffers":[{"byteLength":36,"uri":")" + tempPrefix() + R"(shrinks.bin"}]})");
+  const std::string path =
+      writeFile("shrinks-bin.gltf", Gltf{.buffers = bufferFile(36, "shrinks.bin")}.json());
   auto stream = openTriangleStream(path);
   ASSERT_EQ(::truncate(bin.c_str(), 0), 0);
   expectChangedWhileRead(*stream, bin);
@@ -764,16 +742,9 @@ TEST(GltfAttack, BuffersOfOneFileMapItOnce) {
   // hold (and a descriptor each).
   writeFile("one.bin", kTriangle);
   std::string buffers;
-  for (int i = 0; i < 17000; ++i)
-    buffers +=
-        std::string(i ? "," : "") + R"({"byteLength":36,"uri":")" + tempPrefix() + R"(one.bin"})";
-  const std::string path =
-      writeFile("many-buffers.gltf",
-                R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-                R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"}],)"
-                R"("bufferViews":[{"buffer":16999,"byteOffset":0,"byteLength":36}],"buffers":[)" +
-                    buffers + "]}");
+  for (int i = 0; i < 17000; ++i) buffers += std::string(i ? "," : "") + bufferFile(36, "one.bin");
+  const std::string path = writeFile(
+      "many-buffers.gltf", Gltf{.views = bufferView(0, 36, 16999), .buffers = buffers}.json());
   auto stream = openTriangleStream(path);
   std::vector<Triangle> part;
   ASSERT_EQ(stream->next(part, 4), 1u);
@@ -788,17 +759,11 @@ TEST(GltfAttack, ThousandsOfDistinctBufferFilesAreBoundedByName) {
   const auto gltfOfFiles = [&](const std::string& name, int files) {
     std::string buffers;
     for (int i = 0; i < files; ++i) {
-      writeFile("b" + std::to_string(i) + ".bin", kTriangle);
-      buffers += std::string(i ? "," : "") + R"({"byteLength":36,"uri":")" + tempPrefix() + "b" +
-                 std::to_string(i) + R"(.bin"})";
+      const std::string bin = "b" + std::to_string(i) + ".bin";
+      writeFile(bin, kTriangle);
+      buffers += std::string(i ? "," : "") + bufferFile(36, bin);
     }
-    return writeFile(name, R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],)"
-                           R"("nodes":[{"mesh":0}],)"
-                           R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                           R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,)"
-                           R"("type":"VEC3"}],"bufferViews":[{"buffer":)" +
-                               std::to_string(files - 1) +
-                               R"(,"byteOffset":0,"byteLength":36}],"buffers":[)" + buffers + "]}");
+    return writeFile(name, Gltf{.views = bufferView(0, 36, files - 1), .buffers = buffers}.json());
   };
   const std::string most = gltfOfFiles("most-files.gltf", 512);
   auto stream = openTriangleStream(most);
@@ -817,14 +782,12 @@ TEST(GltfAttack, SparseIndicesThatDoNotIncreaseAreRefused) {
       kTriangle + std::string("\1\0\0\0\1\0\0\0", 8) + floats({0, 0, 7, 0, 0, 8});
   const std::string path = writeFile(
       "sparse-repeat.gltf",
-      gltfOf(bytes, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
-                    R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
-                    R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3",)"
-                    R"("sparse":{"count":2,"indices":{"bufferView":1,"componentType":5125},)"
-                    R"("values":{"bufferView":2}}}],)"
-                    R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                    R"({"buffer":0,"byteOffset":36,"byteLength":8},)"
-                    R"({"buffer":0,"byteOffset":44,"byteLength":24}])"));
+      Gltf{.bytes = bytes,
+           .accessors = R"({"bufferView":0,"componentType":5126,"count":3,"type":"VEC3",)"
+                        R"("sparse":{"count":2,"indices":{"bufferView":1,"componentType":5125},)"
+                        R"("values":{"bufferView":2}}})",
+           .views = bufferView(0, 36) + "," + bufferView(36, 8) + "," + bufferView(44, 24)}
+          .json());
   EXPECT_EQ(streamError(path), path +
                                    ": mesh 0 primitive 0 POSITION: accessor 0: sparse index 1 is "
                                    "1, not above the one before it");
@@ -836,19 +799,15 @@ TEST(GltfScope, MorphTargetsApplyTheirWeights) {
   // One target moving every vertex by (0, 0, 1); the mesh's default weight 0.5, or the node's.
   const std::string bytes = kTriangle + floats({0, 0, 1, 0, 0, 1, 0, 0, 1});
   auto morphed = [&](const std::string& name, const std::string& node, const std::string& mesh) {
-    return writeFile(
-        name,
-        gltfOf(bytes,
-               R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0)" + node +
-                   "}],"
-                   R"("meshes":[{"primitives":[{"attributes":{"POSITION":0},)"
-                   R"("targets":[{"POSITION":1}]}])" +
-                   mesh +
-                   "}],"
-                   R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3"},)"
-                   R"({"bufferView":1,"componentType":5126,"count":3,"type":"VEC3"}],)"
-                   R"("bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":36},)"
-                   R"({"buffer":0,"byteOffset":36,"byteLength":36}])"));
+    return writeFile(name,
+                     Gltf{.bytes = bytes,
+                          .nodes = R"({"mesh":0)" + node + "}",
+                          .meshes = R"({"primitives":[{"attributes":{"POSITION":0},)"
+                                    R"("targets":[{"POSITION":1}]}])" +
+                                    mesh + "}",
+                          .accessors = floatAccessor(0, "VEC3") + "," + floatAccessor(1, "VEC3"),
+                          .views = bufferView(0, 36) + "," + bufferView(36, 36)}
+                         .json());
   };
   std::vector<Triangle> t = streamAll(morphed("morph.gltf", "", R"(,"weights":[0.5])"));
   ASSERT_EQ(t.size(), 1u);
@@ -866,31 +825,31 @@ TEST(GltfScope, MorphTargetsApplyTheirWeights) {
 TEST(GltfScope, ASkinnedMeshIsDrawnInItsBindPose) {
   // The skinned mesh node's own translation is ignored (the spec's node rules); its joint
   // moves nothing.
-  const std::string path = writeFile(
-      "skinned.gltf", gltfOf(kTriangle, R"("scenes":[{"nodes":[0,1]}],)"
-                                        R"("nodes":[{"mesh":0,"skin":0,"translation":[5,0,0]},)"
-                                        R"({"translation":[0,3,0]}],"skins":[{"joints":[1]}],)" +
-                                            kOneMesh));
+  const std::string path =
+      writeFile("skinned.gltf", Gltf{.members = R"("skins":[{"joints":[1]}],)",
+                                     .scenes = R"({"nodes":[0,1]})",
+                                     .nodes = R"({"mesh":0,"skin":0,"translation":[5,0,0]},)"
+                                              R"({"translation":[0,3,0]})"}
+                                    .json());
   const std::vector<Triangle> t = streamAll(path);
   ASSERT_EQ(t.size(), 1u);
   EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0}));
-  const std::string noSkin = writeFile(
-      "no-skin.gltf",
-      gltfOf(kTriangle, R"("scenes":[{"nodes":[0]}],"nodes":[{"mesh":0,"skin":3}],)" + kOneMesh));
+  const std::string noSkin =
+      writeFile("no-skin.gltf", Gltf{.nodes = R"({"mesh":0,"skin":3})"}.json());
   EXPECT_EQ(streamError(noSkin), noSkin + ": node 0: no skin 3");
 }
 
 TEST(GltfScope, CamerasAndLightsAreIgnored) {
   const std::string path = writeFile(
       "lit.gltf",
-      gltfOf(
-          kTriangle,
-          R"("extensionsUsed":["KHR_lights_punctual"],"extensionsRequired":["KHR_lights_punctual"],)"
-          R"("extensions":{"KHR_lights_punctual":{"lights":[{"type":"point"}]}},)"
-          R"("cameras":[{"type":"perspective","perspective":{"yfov":1,"znear":0.1}}],)"
-          R"("scenes":[{"nodes":[0,1]}],"nodes":[{"mesh":0,"camera":0},)"
-          R"({"extensions":{"KHR_lights_punctual":{"light":0}}}],)" +
-              kOneMesh));
+      Gltf{
+          .members =
+              R"("extensionsUsed":["KHR_lights_punctual"],"extensionsRequired":["KHR_lights_punctual"],)"
+              R"("extensions":{"KHR_lights_punctual":{"lights":[{"type":"point"}]}},)"
+              R"("cameras":[{"type":"perspective","perspective":{"yfov":1,"znear":0.1}}],)",
+          .scenes = R"({"nodes":[0,1]})",
+          .nodes = R"({"mesh":0,"camera":0},{"extensions":{"KHR_lights_punctual":{"light":0}}})"}
+          .json());
   const std::vector<Triangle> t = streamAll(path, withColour());
   ASSERT_EQ(t.size(), 1u);
   EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0}));
