@@ -75,6 +75,7 @@ svodag_fuzzer(svdag_fuzzer ${fuzz_binary}
     ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
     ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
     ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
+    ${PROJECT_SOURCE_DIR}/core/error.cpp
     ${PROJECT_SOURCE_DIR}/core/dag.cpp
     ${PROJECT_SOURCE_DIR}/core/symmetry.cpp
     ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
@@ -103,6 +104,7 @@ svodag_fuzzer(mesh_fuzzer ${mesh_fuzz_binary}
     ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
     ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
     ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
+    ${PROJECT_SOURCE_DIR}/core/error.cpp
   FLAGS -I/usr/include/stb
   LIBS ${XXHASH_LIBRARY} -ldraco ${STB_LIBRARY})
 
