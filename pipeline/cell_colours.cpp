@@ -191,18 +191,20 @@ class TileCellCoder {
 
 }  // namespace
 
-TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum>& sums,
+TileColours writeTileColours(const VoxelSet& voxels, const std::vector<VoxelSums>& sums,
                              int tileDepth, const std::string& path) {
   // One walk over the bricks and the sums gives each voxel's code and every
   // cell's above it (TileCellCoder); the unknown take theirs after it.
   TileCellCoder coder(tileDepth);
   const uint64_t voxelCount = voxels.voxelCount();
+  if (!sums.empty() && sums.size() != voxelCount)
+    throw Error(ErrorKind::Internal, "tile colours: " + std::to_string(sums.size()) +
+                                         " sums for " + std::to_string(voxelCount) + " voxels");
   std::vector<uint8_t>& voxelCodes = coder.voxelCodes();
   voxelCodes.resize(3 * voxelCount);
   const uint8_t* srgb = linear16ToSrgb8Table();
   {
     const uint64_t octantMask = (uint64_t{1} << (3 * tileDepth - 3)) - 1;
-    size_t s = 0;
     uint64_t index = 0;
     uint8_t* triple = voxelCodes.data();
     for (const Brick& brick : voxels.bricks)
@@ -210,11 +212,9 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum
         const uint64_t byte = brick.mask >> (8 * octant) & 0xff;
         if (!byte) continue;
         coder.openOctant((brick.key << 3 | uint64_t(octant)) & octantMask);
-        for (uint64_t bits = byte << (8 * octant); bits; bits &= bits - 1, ++index, triple += 3) {
-          const uint64_t key = brick.key << 6 | uint64_t(std::countr_zero(bits));
-          while (s < sums.size() && sums[s].key < key) ++s;
-          if (s < sums.size() && sums[s].key == key) {
-            const Linear16 colour = meanColour(sums[s]);
+        for (uint64_t bits = byte; bits; bits &= bits - 1, ++index, triple += 3) {
+          if (!sums.empty() && sums[index].weight != 0) {
+            const Linear16 colour = meanColour(sums[index].weight, sums[index].rgb);
             coder.addVoxel(colour);
             for (int k = 0; k < 3; ++k) triple[k] = srgb[colour[size_t(k)]];
           } else {

@@ -50,8 +50,9 @@ struct TileColours {
   uint64_t checksum = 0;  // XXH3-64 of the file
 };
 // `voxels` keyed in the whole grid (the tile's voxels), `sums` the tile
-// voxelizer's; writes `path` (unflushed, atomic).
-TileColours writeTileColours(const VoxelSet& voxels, const std::vector<ColourSum>& sums,
+// voxelizer's, one per voxel in the set's order (Voxelizer::takeVoxelColourSums;
+// empty: none known); writes `path` (unflushed, atomic).
+TileColours writeTileColours(const VoxelSet& voxels, const std::vector<VoxelSums>& sums,
                              int tileDepth, const std::string& path);
 
 struct TileColourLayout {

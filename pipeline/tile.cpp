@@ -43,7 +43,7 @@ TileOutcome buildTile(const TileGrid& grid, uint64_t tile, const TriangleBins& b
   // The colours while the voxels still have their keys in the whole grid, as the sums do.
   if (colour)
     outcome.colours =
-        writeTileColours(voxels, voxelizer.takeColourSums(), grid.tileDepth, colour->path);
+        writeTileColours(voxels, voxelizer.takeVoxelColourSums(), grid.tileDepth, colour->path);
 
   // Global brick keys are the tile's index followed by the key inside it.
   const int localBits = 3 * (grid.tileDepth - kBrickLog2);

@@ -144,6 +144,19 @@ std::vector<ColourSum> ColourSums::takeSorted() {
   return out;
 }
 
+std::vector<VoxelSums> ColourSums::takeDense() {
+  addPending();
+  // Strays on voxels were added before `index`; the others are not voxels.
+  for (const ColourSum& stray : strays_)
+    if (Slot* sum = find(stray.key))
+      addTo(*sum, {stray.weight, {stray.rgb[0], stray.rgb[1], stray.rgb[2]}});
+  std::vector<VoxelSums> out = std::move(dense_);
+  const uint64_t limit = limit_;
+  *this = ColourSums(depth_);
+  limit_ = limit;
+  return out;
+}
+
 std::vector<ColourSum> ColourSums::takeSortedUnion(std::vector<ColourSums*> parts) {
   std::vector<ColourSum> all;
   size_t nonEmpty = 0;
@@ -164,12 +177,6 @@ std::vector<ColourSum> ColourSums::takeSortedUnion(std::vector<ColourSums*> part
   together.strays_ = std::move(all);
   together.reduceStrays();
   return std::move(together.strays_);
-}
-
-std::array<uint16_t, 3> meanColour(const ColourSum& sum) {
-  std::array<uint16_t, 3> out{};
-  for (int k = 0; k < 3; ++k) out[size_t(k)] = uint16_t((sum.rgb[k] + sum.weight / 2) / sum.weight);
-  return out;
 }
 
 uint64_t colourSumsDigest(const std::vector<ColourSum>& sums) {

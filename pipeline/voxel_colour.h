@@ -36,6 +36,12 @@ struct ColourSum {
 
 inline constexpr double kColourAreaUnit = 0x1p-20;
 
+// A voxel's sums without its key, in the dense order of the voxels (half a
+// cache line); weight 0: no piece reached the voxel.
+struct alignas(32) VoxelSums {
+  uint64_t weight = 0, rgb[3] = {0, 0, 0};
+};
+
 // One coloured triangle in voxel units, seen along axis c (its normal's
 // largest): its colour and texture coordinates are affine in the projected
 // coordinates (x_a, x_b), a = (c + 1) % 3, b = (c + 2) % 3.
@@ -49,7 +55,7 @@ class TriangleColour {
   // (rounded, clamped to [0, 65535]); a texture is read on the level whose
   // texels are as large as a voxel's step along the triangle
   // (barycentrics outside [0, 1] a rounding beyond an edge extrapolate).
-  std::array<uint64_t, 3> at(double xa, double xb) const;
+  [[gnu::always_inline]] std::array<uint64_t, 3> at(double xa, double xb) const;
 
  private:
   // Channels 0-2 the colour (or the texture's factor), 3-4 the texture's (u, v):
@@ -61,7 +67,7 @@ class TriangleColour {
   double level_ = 0;
 };
 
-// Inline: called for every cell of the colour walk.
+// Inline, always: called for every cell of the colour walk.
 inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
   double rgb[3];
   for (int k = 0; k < 3; ++k) rgb[k] = base_[k] + slopeA_[k] * xa + slopeB_[k] * xb;
@@ -72,12 +78,11 @@ inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
     const LinearRgb t = texture_->sample(u, v, level_);
     for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
   }
-  std::array<uint64_t, 3> out;
   // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its
-  // call; through int64_t (x86-64's conversion to uint64_t branches).
-  for (int k = 0; k < 3; ++k)
-    out[size_t(k)] = uint64_t(int64_t((rgb[k] > 0 ? std::min(rgb[k], 1.0) : 0.0) * 65535 + 0.5));
-  return out;
+  // call; through int64_t (x86-64's conversion to uint64_t branches). Channel by channel:
+  // an array filled in a loop goes through the stack and stalls the copy after it.
+  auto unit = [](double x) { return uint64_t(int64_t((x > 0 ? std::min(x, 1.0) : 0.0) * 65535 + 0.5)); };
+  return {unit(rgb[0]), unit(rgb[1]), unit(rgb[2])};
 }
 
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
@@ -121,15 +126,16 @@ class ColourSums {
   void checkLimit(uint64_t extra) const;
 
   std::vector<ColourSum> takeSorted();
+  // After `index`: the sums of its bricks' voxels, one per voxel in key order
+  // (the dense array itself: no copy), strays on voxels added in; the strays
+  // elsewhere (not voxels) are dropped.
+  std::vector<VoxelSums> takeDense();
   // Several sums' union (the voxelizers of one job's threads; one depth).
   static std::vector<ColourSum> takeSortedUnion(std::vector<ColourSums*> parts);
   uint64_t bytes() const;
 
  private:
-  // A voxel's sums without its key (the brick's): half a cache line.
-  struct alignas(32) Slot {
-    uint64_t weight = 0, rgb[3] = {0, 0, 0};
-  };
+  using Slot = VoxelSums;
   struct IndexedBrick {
     uint64_t brick, mask;
     size_t first;  // the dense sum of its lowest voxel
@@ -189,8 +195,27 @@ class ColourSums {
   size_t nextReduction_ = 4096;  // strays
 };
 
-// The mean linear colour of summed pieces, in units of 1/65535.
-std::array<uint16_t, 3> meanColour(const ColourSum& sum);
+// The mean linear colour of summed pieces, in units of 1/65535: per channel
+// (rgb + weight / 2) / weight in integers. Inline: called for every voxel.
+inline std::array<uint16_t, 3> meanColour(uint64_t weight, const uint64_t rgb[3]) {
+  const uint64_t half = weight / 2;
+  // Channel by channel, not in a loop over an array: a loop's array goes
+  // through the stack, and its narrow stores stall the wide load after them.
+  if (weight < (uint64_t{1} << 32) && (rgb[0] | rgb[1] | rgb[2]) < (uint64_t{1} << 52)) {
+    // The same quotient in double, cheaper than three 64-bit divisions: the
+    // numerator and weight are exact, the quotient q <= 65535 is rounded by
+    // at most 2^-37, and a q that is not an integer is at least 1/weight >
+    // 2^-32 below the next one, so truncation gives the integer quotient.
+    const double w = double(int64_t(weight));
+    auto quotient = [&](uint64_t x) { return uint16_t(int64_t(double(int64_t(x + half)) / w)); };
+    return {quotient(rgb[0]), quotient(rgb[1]), quotient(rgb[2])};
+  }
+  return {uint16_t((rgb[0] + half) / weight), uint16_t((rgb[1] + half) / weight),
+          uint16_t((rgb[2] + half) / weight)};
+}
+inline std::array<uint16_t, 3> meanColour(const ColourSum& sum) {
+  return meanColour(sum.weight, sum.rgb);
+}
 
 // A digest of sums (FNV-1a over their five words each, in order): two ways
 // of computing the colours give the same sums exactly when these agree.

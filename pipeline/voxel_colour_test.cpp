@@ -395,18 +395,25 @@ void addRandomPiece(ColourSums& sums, std::map<uint64_t, ColourSum>& expected, u
   for (int k = 0; k < 3; ++k) e.rgb[k] += weight * rgb[size_t(k)];
 }
 
+// The voxels' keys of `bricks` (brick 5 with bit 2 clear, no brick 7) in
+// order, then two strays: a cell of no brick and one outside brick 5's mask.
+std::vector<uint64_t> voxelKeysThenStrays(const std::vector<Brick>& bricks) {
+  std::vector<uint64_t> keys;
+  for (const Brick& b : bricks)
+    for (int bit = 0; bit < 64; ++bit)
+      if (b.mask >> bit & 1) keys.push_back(b.key << 6 | uint64_t(bit));
+  keys.push_back(7 << 6 | 3);
+  keys.push_back(5 << 6 | 2);
+  return keys;
+}
+
 TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
   // Two bricks of voxels; pieces in random order to voxels, to a cell of
   // neither brick and to a cell of a brick outside its mask (strays), some
   // before the index: the same sums as summed by key, in key order.
   const std::vector<Brick> bricks = {{5, 0x8000000000000f01ULL}, {9, ~uint64_t{0}}};
-  std::vector<uint64_t> keys;
-  for (const Brick& b : bricks)
-    for (int bit = 0; bit < 64; ++bit)
-      if (b.mask >> bit & 1) keys.push_back(b.key << 6 | uint64_t(bit));
-  const size_t voxels = keys.size();
-  keys.push_back(7 << 6 | 3);  // no brick
-  keys.push_back(5 << 6 | 2);  // outside brick 5's mask
+  std::vector<uint64_t> keys = voxelKeysThenStrays(bricks);
+  const size_t voxels = keys.size() - 2;
   std::mt19937 random(3);
   std::map<uint64_t, ColourSum> expected;
   ColourSums sums(8);
@@ -422,6 +429,61 @@ TEST(VoxelColour, SumsBesideTheVoxelsTakeADenseSlotEachAndKeepTheStrays) {
   for (const auto& [key, sum] : expected) want.push_back(sum);
   EXPECT_EQ(sums.takeSorted(), want);
   EXPECT_TRUE(sums.takeSorted().empty());
+}
+
+TEST(VoxelColour, TheDenseSumsAreEachVoxelsSumInTheSetsOrder) {
+  // The same pieces as above, some before the index: takeDense gives one sum
+  // per voxel of the bricks, in their order, the strays on voxels added in
+  // and those elsewhere dropped; a voxel no piece reached has weight 0.
+  const std::vector<Brick> bricks = {{5, 0x8000000000000f01ULL}, {9, 0x00ff00000000ff0fULL}};
+  std::vector<uint64_t> keys = voxelKeysThenStrays(bricks);
+  const size_t voxels = keys.size() - 2;
+  std::mt19937 random(5);
+  std::map<uint64_t, ColourSum> expected;
+  ColourSums sums(8);
+  auto addPiece = [&](uint64_t key) { addRandomPiece(sums, expected, key, random); };
+  addPiece(keys[0]);
+  addPiece(keys[voxels - 1]);
+  addPiece(keys.back());
+  sums.index(bricks);
+  for (int i = 0; i < 300; ++i) addPiece(keys[random() % keys.size()]);
+  const std::vector<VoxelSums> dense = sums.takeDense();
+  ASSERT_EQ(dense.size(), voxels);
+  for (size_t i = 0; i < voxels; ++i) {
+    const auto found = expected.find(keys[i]);
+    const ColourSum want = found == expected.end() ? ColourSum{} : found->second;
+    EXPECT_EQ(dense[i].weight, want.weight) << i;
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(dense[i].rgb[k], want.rgb[k]) << i;
+  }
+  EXPECT_TRUE(sums.takeDense().empty());
+}
+
+TEST(VoxelColour, TheMeanIsTheRoundedQuotientInEveryRange) {
+  // meanColour's double division against the integer one: random sums of
+  // random weights, the largest colours, halves, and weights from 2^32 on
+  // (the integer path).
+  auto integerMean = [](uint64_t w, uint64_t x) { return uint16_t((x + w / 2) / w); };
+  std::mt19937_64 random(17);
+  auto check = [&](uint64_t w, uint64_t r, uint64_t g, uint64_t b) {
+    const uint64_t rgb[3] = {r, g, b};
+    const std::array<uint16_t, 3> mean = meanColour(w, rgb);
+    for (int k = 0; k < 3; ++k)
+      ASSERT_EQ(mean[size_t(k)], integerMean(w, rgb[k])) << w << " " << rgb[k];
+  };
+  for (int i = 0; i < 200000; ++i) {
+    const uint64_t w = 1 + (random() >> (random() % 64)) % ((uint64_t{1} << 36));
+    const uint64_t c = random() % 65536, q = random() % 65535;
+    // Near a half: the quotient q + 1/2 and its neighbours.
+    const uint64_t half = q * w + w / 2;
+    check(w, c * w, half, half > 0 ? half - 1 : 0);
+    check(w, std::min(65535 * w, half + 1), 65535 * w, random() % (65535 * w + 1));
+  }
+  for (uint64_t w : {uint64_t{1}, uint64_t{2}, uint64_t{3}, (uint64_t{1} << 32) - 1,
+                     uint64_t{1} << 32, (uint64_t{1} << 36) + 1})
+    for (uint64_t q : {uint64_t{0}, uint64_t{1}, uint64_t{32767}, uint64_t{65534}}) {
+      check(w, q * w + w / 2, q * w + (w - 1) / 2, q * w + w - 1);
+      check(w, 65535 * w, (q + 1) * w - 1, q * w);
+    }
 }
 
 TEST(VoxelColour, EveryPieceFindsItsBrickAmongManyInAnyOrder) {

@@ -91,6 +91,10 @@ class Voxelizer {
   // with the voxels known (before it, each cell's pieces are sorted: slower).
   std::vector<ColourSum> takeColourSums();
   static std::vector<ColourSum> takeColourSumsTogether(std::vector<Voxelizer>& shares);
+  // After finish: the colour sums of the set's voxels, one per voxel in its
+  // order (brick by brick, bit by bit), without keys or a sort; empty when
+  // no coloured triangle was added.
+  std::vector<VoxelSums> takeVoxelColourSums() { return colourSums_.takeDense(); }
   // One triangle already in voxel units.
   void addInVoxelUnits(const Vec3 v[3]);
 
