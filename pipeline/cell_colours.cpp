@@ -198,8 +198,8 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<VoxelSums
   TileCellCoder coder(tileDepth);
   const uint64_t voxelCount = voxels.voxelCount();
   if (!sums.empty() && sums.size() != voxelCount)
-    throw Error(ErrorKind::Internal, "tile colours: " + std::to_string(sums.size()) +
-                                         " sums for " + std::to_string(voxelCount) + " voxels");
+    throw Error(ErrorKind::Internal, "tile colours: " + std::to_string(sums.size()) + " sums for " +
+                                         std::to_string(voxelCount) + " voxels");
   std::vector<uint8_t>& voxelCodes = coder.voxelCodes();
   voxelCodes.resize(3 * voxelCount);
   const uint8_t* srgb = linear16ToSrgb8Table();

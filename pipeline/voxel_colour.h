@@ -81,7 +81,9 @@ inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
   // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its
   // call; through int64_t (x86-64's conversion to uint64_t branches). Channel by channel:
   // an array filled in a loop goes through the stack and stalls the copy after it.
-  auto unit = [](double x) { return uint64_t(int64_t((x > 0 ? std::min(x, 1.0) : 0.0) * 65535 + 0.5)); };
+  auto unit = [](double x) {
+    return uint64_t(int64_t((x > 0 ? std::min(x, 1.0) : 0.0) * 65535 + 0.5));
+  };
   return {unit(rgb[0]), unit(rgb[1]), unit(rgb[2])};
 }
 
