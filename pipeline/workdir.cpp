@@ -11,7 +11,6 @@
 #include <cerrno>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -188,8 +187,15 @@ std::string lineChecksum(const std::string& text) {
 }  // namespace
 
 Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
-  std::ifstream in(path_, std::ios::binary);
-  std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // Read by system calls, as the manifest is: an unreadable journal (EIO,
+  // EACCES, a directory in its place) is an Error(Io) with its errno, never
+  // an empty one that would make a resume start over or trust a half state.
+  std::string content;
+  try {
+    readFileInChunks(path_, [&](const char* data, size_t bytes) { content.append(data, bytes); });
+  } catch (const Error& e) {
+    if (e.systemError() != ENOENT) throw;  // none yet: an empty journal
+  }
   size_t good = 0;  // bytes of whole lines, up to the torn tail
   for (size_t begin = 0; begin < content.size();) {
     const size_t end = content.find('\n', begin);

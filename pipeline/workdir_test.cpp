@@ -103,5 +103,30 @@ TEST_F(WorkDirTest, AJournalKeepsWholeLinesAndCutsATornTail) {
   EXPECT_FALSE(fs::exists(work.journal()));
 }
 
+// An unreadable journal is an error naming it, never an empty journal that
+// would make a resume start over (or trust a half state); a missing one is empty.
+TEST_F(WorkDirTest, AJournalThatCannotBeReadIsAnErrorNamingIt) {
+  const WorkDir work(root_);
+  EXPECT_TRUE(Journal(work.journal()).entries().empty());  // none yet
+  fs::create_directory(work.journal());                    // a directory in its place
+  try {
+    const Journal journal(work.journal());
+    FAIL() << "a directory was read as an empty journal";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_EQ(std::string(e.what()), work.journal() + ": not a regular file (a directory)");
+  }
+  std::ofstream(root_ + "/file") << "";  // open() fails with ENOTDIR under it
+  const std::string below = root_ + "/file/journal";
+  try {
+    const Journal journal(below, false);
+    FAIL() << "an unopenable journal was read as an empty one";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_EQ(e.systemError(), ENOTDIR);
+    EXPECT_EQ(std::string(e.what()), below + ": cannot open for reading: Not a directory");
+  }
+}
+
 }  // namespace
 }  // namespace svodag
