@@ -113,11 +113,11 @@ int main(int argc, char** argv) {
   try {
     std::error_code error;
     server.root = std::filesystem::canonical(server.root, error).string();
-    if (error || !std::filesystem::is_directory(server.root))
+    if (error || !std::filesystem::is_directory(server.root, error))
       throw svodag::Error(svodag::ErrorKind::Usage, "--root: not a directory");
     if (!server.inputs.empty()) {
       server.inputs = std::filesystem::canonical(server.inputs, error).string();
-      if (error || !std::filesystem::is_directory(server.inputs))
+      if (error || !std::filesystem::is_directory(server.inputs, error))
         throw svodag::Error(svodag::ErrorKind::Usage, "--inputs: not a directory");
     }
     if (!tokenFile.empty()) server.token = readToken(tokenFile);

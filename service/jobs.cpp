@@ -173,6 +173,24 @@ int lockRoot(const std::string& root, const std::string& dir) {
   return fd;
 }
 
+// The root's folders, made and listed through error codes: std::filesystem's
+// throwing calls would escape as filesystem_error (svodag-serve's exit 70).
+void createFolder(const std::string& path) {
+  std::error_code error;
+  std::filesystem::create_directories(path, error);
+  if (error) throwIoError(path, "cannot create the folder", error);
+}
+
+std::vector<std::filesystem::path> entriesOf(const std::string& folder) {
+  std::vector<std::filesystem::path> entries;
+  std::error_code error;
+  for (std::filesystem::directory_iterator entry(folder, error), end; !error && entry != end;
+       entry.increment(error))
+    entries.push_back(std::filesystem::absolute(entry->path(), error));
+  if (error) throwIoError(folder, "cannot list", error);
+  return entries;
+}
+
 // An error of a build as a client may see it: the input named as the client
 // named it, the server's files relative to the root.
 std::string errorForClients(const std::string& text, const std::string& root,
@@ -224,10 +242,10 @@ std::string jobStateName(JobState s) {
 
 JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   const std::string dir = config_.root + "/.svodag-serve";
-  std::filesystem::create_directories(dir);
+  createFolder(dir);
   rootLock_ = lockRoot(config_.root, dir);  // before anything in the root is touched
-  std::filesystem::create_directories(config_.root + "/.work");
-  std::filesystem::create_directories(config_.root + "/.uploads");
+  createFolder(config_.root + "/.work");
+  createFolder(config_.root + "/.uploads");
   const std::string path = dir + "/jobs.db";
   db_ = std::make_unique<Database>();
   if (sqlite3_open(path.c_str(), &db_->handle) != SQLITE_OK)
@@ -269,19 +287,18 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   for (const std::string& id : owners)
     if (auto job = loadLocked(id); job && job->request.uploaded)
       keep.push_back(uploadOf(job->request));
-  for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.uploads")) {
-    const std::string path = std::filesystem::absolute(entry.path()).string();
-    if (std::find(keep.begin(), keep.end(), path) == keep.end()) {
+  for (const std::filesystem::path& entry : entriesOf(config_.root + "/.uploads")) {
+    if (std::find(keep.begin(), keep.end(), entry.string()) == keep.end()) {
       std::error_code ignored;
-      std::filesystem::remove_all(entry.path(), ignored);  // a folder unpacked, or a file
+      std::filesystem::remove_all(entry, ignored);  // a folder unpacked, or a file
     }
   }
   // Work directories no waiting job will resume: of jobs that ended while a
   // server died before it removed them, or of no job at all.
-  for (const auto& entry : std::filesystem::directory_iterator(config_.root + "/.work")) {
-    if (std::find(owners.begin(), owners.end(), entry.path().filename().string()) == owners.end()) {
+  for (const std::filesystem::path& entry : entriesOf(config_.root + "/.work")) {
+    if (std::find(owners.begin(), owners.end(), entry.filename().string()) == owners.end()) {
       std::error_code ignored;
-      std::filesystem::remove_all(entry.path(), ignored);
+      std::filesystem::remove_all(entry, ignored);
     }
   }
   durations_.bounds = {1, 10, 60, 600, 3600, 36000};
@@ -376,6 +393,7 @@ std::optional<std::string> JobRunner::submit(const BuildRequest& request) {
   if (queue_.size() + waitingForDisk_.size() >= size_t(std::max(0, config_.maxQueued)))
     return std::nullopt;
   const std::string id = newId();
+  crashPoint("job-submit");  // tests/serve_io_test.sh fails it as a full disk would
   Statement insert(db_->handle,
                    "INSERT INTO jobs (id, state, request, created) VALUES (?, 'queued', ?, ?)");
   insert.bind(1, id).bind(2, requestJson(request)).bind(3, now()).step();
@@ -559,7 +577,10 @@ void JobRunner::run(const std::string& id) {
   const double started = now();
   // A build that finished while the previous server died before it could
   // say so: its output is whole (renamed into place), the job is done.
-  if (!std::filesystem::exists(output)) {
+  std::error_code looked;
+  const bool built = std::filesystem::exists(output, looked);
+  if (looked) throwIoError(output, "cannot read its status", looked);  // the job fails, saying so
+  if (!built) {
     try {
       setState(id, JobState::Running, "");
     } catch (const JobsDatabaseError& e) {
@@ -641,14 +662,14 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0)
-    throw Error(ErrorKind::Io, "cannot make a pipe for the build");
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throwIoError("the build", "cannot make a pipe", errno);
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
+    const int err = errno;
     ::close(pipeFds[0]);
     ::close(pipeFds[1]);
-    throw Error(ErrorKind::Io, "cannot start the build process");
+    throwIoError("the build", "cannot start its process", err);
   }
   if (pid == 0) {
     // The child dies with the server, so a restarted server can take its

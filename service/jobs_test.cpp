@@ -5,6 +5,8 @@
 #endif
 
 #include <gtest/gtest.h>
+#include <fcntl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -251,6 +253,49 @@ TEST_F(JobsTest, AStartingRunnerRemovesWhatNoWaitingJobOwns) {
   EXPECT_FALSE(fs::exists(dir + "/root/.uploads/upload-stray"));
   EXPECT_TRUE(fs::exists(dir + "/root/.work/" + waiting));
   EXPECT_FALSE(fs::exists(dir + "/root/.work/0123456789abcdef"));
+}
+
+// A root whose folders cannot be made is an Error(Io) naming the folder (it
+// was a filesystem_error, svodag-serve's exit 70).
+TEST_F(JobsTest, ARootWhoseFoldersCannotBeMadeIsAnErrorNamingThem) {
+  for (const std::string folder : {".svodag-serve", ".work", ".uploads"}) {
+    fs::remove_all(dir + "/root");
+    fs::create_directories(dir + "/root");
+    std::ofstream(dir + "/root/" + folder) << "";
+    try {
+      JobRunner jobs(config());
+      FAIL() << "a runner started with a file in the place of " << folder;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::Io);
+      EXPECT_NE(e.systemError(), 0);
+      EXPECT_EQ(
+          std::string(e.what()).rfind(dir + "/root/" + folder + ": cannot create the folder: ", 0),
+          0u)
+          << e.what();
+    }
+  }
+}
+
+// The build's pipe that cannot be made fails the job with its errno (it
+// said only "cannot make a pipe for the build").
+TEST_F(JobsTest, ABuildWhosePipeCannotBeMadeFailsWithItsErrno) {
+  JobRunner jobs(config());
+  const auto id = jobs.submit(request());
+  ASSERT_TRUE(id);
+  // Every descriptor under a lowered limit taken: pipe2 fails with EMFILE.
+  rlimit before{};
+  ASSERT_EQ(::getrlimit(RLIMIT_NOFILE, &before), 0);
+  rlimit lowered = before;
+  lowered.rlim_cur = 256;
+  ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &lowered), 0);
+  std::vector<int> taken;
+  for (int fd; (fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC)) >= 0;) taken.push_back(fd);
+  jobs.start();
+  const bool failed = reaches(jobs, *id, JobState::Failed);
+  for (int fd : taken) ::close(fd);
+  ASSERT_EQ(::setrlimit(RLIMIT_NOFILE, &before), 0);
+  ASSERT_TRUE(failed) << jobStateName(jobs.status(*id)->state);
+  EXPECT_EQ(jobs.status(*id)->error, "the build: cannot make a pipe: Too many open files");
 }
 
 // An upload is its folder (the mesh and an archive's other members): kept

@@ -137,6 +137,15 @@ struct RenderOutcome {
 // DAG rewritten under the trace, or any fault of the render, ends the child
 // and never the server. Bounded in time (killed past the limit) and in
 // address space (the DAG's mapping plus config.previewMemoryBytes).
+// Whether a preview is cached: a path that cannot be looked at is an
+// Error(Io) naming it (the request's 500), never a filesystem_error.
+bool cachedPreview(const std::string& path) {
+  std::error_code error;
+  const bool exists = std::filesystem::exists(path, error);
+  if (error) throwIoError(path, "cannot read its status", error);
+  return exists;
+}
+
 RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int width, int height,
                             double azimuth, double elevation, const std::string& output) {
   const auto number = [](double x) {
@@ -168,14 +177,14 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
   const rlim_t addressSpace = rlim_t(dag.bytes + config.previewMemoryBytes);
   const int dagFd = dag.file->fd;
   int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0)
-    throw Error(ErrorKind::Io, "cannot make a pipe for the renderer");
+  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throwIoError("the renderer", "cannot make a pipe", errno);
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {
+    const int err = errno;
     ::close(pipeFds[0]);
     ::close(pipeFds[1]);
-    throw Error(ErrorKind::Io, "cannot start the renderer");
+    throwIoError("the renderer", "cannot start its process", err);
   }
   if (pid == 0) {
     // Only async-signal-safe calls until exec: the server has threads.
@@ -658,7 +667,7 @@ struct Server::State {
                   azimuth, elevation);
     const std::string dir = config.root + "/.svodag-serve/previews";
     const std::string path = dir + "/" + name;
-    if (!std::filesystem::exists(path)) {
+    if (!cachedPreview(path)) {
       // One render at a time, and never on every HTTP thread: a second one
       // is told to come back.
       std::unique_lock lock(previewMutex, std::try_to_lock);
@@ -667,9 +676,11 @@ struct Server::State {
                          "another preview is being rendered; try again in a second",
                          {{"Retry-After", "1"}});
       }
-      if (!std::filesystem::exists(path)) {
+      if (!cachedPreview(path)) {
         try {
-          std::filesystem::create_directories(dir);
+          std::error_code made;
+          std::filesystem::create_directories(dir, made);
+          if (made) throwIoError(dir, "cannot create the folder", made);
           // Rendered by a child on the descriptor the catalogue opened for
           // this request (never the path, which may lead elsewhere by now),
           // which validates it again as it is read.
@@ -690,7 +701,9 @@ struct Server::State {
                 {{"Retry-After", "1"}});
           if (outcome.kind != RenderOutcome::Done)
             return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: " + outcome.message);
-          std::filesystem::rename(rendering, path);
+          std::error_code renamed;
+          std::filesystem::rename(rendering, path, renamed);
+          if (renamed) throwIoError(rendering, "cannot rename to " + path, renamed);
           previewRays += outcome.rays;
           previewSteps += outcome.steps;
           prunePreviews(dir, path);
@@ -765,8 +778,11 @@ struct Server::State {
   }
 
   MHD_Result startBuild(MHD_Connection* c, Request& req) {
+    // An upload's removal on the way to an answer: one that fails must not
+    // replace the answer (the upload goes when its request ends, or at the next start).
+    std::error_code ignored;
     if (req.tooLarge) {
-      if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath);
+      if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath, ignored);
       return sendError(c, req, MHD_HTTP_CONTENT_TOO_LARGE,
                        "the body is larger than " +
                            std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
@@ -801,7 +817,7 @@ struct Server::State {
                          "cannot take the build: " + *shortBy);
     } else {
       if (req.writeFailed) {
-        std::filesystem::remove(req.uploadPath);
+        std::filesystem::remove(req.uploadPath, ignored);
         return sendError(
             c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
             "cannot store the upload: " + (!req.diskShort.empty() ? req.diskShort
@@ -839,7 +855,7 @@ struct Server::State {
           },
           &collect);
       auto fail = [&](unsigned status, const std::string& message) {
-        std::filesystem::remove(req.uploadPath);
+        std::filesystem::remove(req.uploadPath, ignored);
         return sendError(c, req, status, message);
       };
       if (!bad.empty()) return fail(MHD_HTTP_BAD_REQUEST, bad);
@@ -862,7 +878,6 @@ struct Server::State {
       if (::mkdir(folder.c_str(), 0700) != 0)
         return fail(MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
       auto failInFolder = [&](unsigned status, const std::string& message) {
-        std::error_code ignored;
         std::filesystem::remove_all(folder, ignored);
         return fail(status, message);
       };
@@ -877,7 +892,7 @@ struct Server::State {
         } catch (const ArchiveRefusal& refusal) {
           return failInFolder(unsigned(refusal.status), refusal.message);
         }
-        std::filesystem::remove(req.uploadPath);
+        std::filesystem::remove(req.uploadPath, ignored);
       } else {
         std::error_code moved;
         std::filesystem::rename(req.uploadPath, folder + "/" + mesh, moved);
@@ -898,7 +913,6 @@ struct Server::State {
     } catch (const Error& e) {
       // The job's record failed: its upload goes with the answer, whose
       // status says by what (a full disk, a database another process holds).
-      std::error_code ignored;
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
       using Cause = JobsDatabaseError::Cause;
       const auto* database = dynamic_cast<const JobsDatabaseError*>(&e);
@@ -906,6 +920,10 @@ struct Server::State {
       if (cause == Cause::DiskFull)
         return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
                          std::string("cannot record the job: the disk is full: ") + e.what());
+      // Any other call of the submission that met a full disk (by its errno).
+      if (e.diskFull())
+        return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
+                         std::string("cannot take the build: ") + e.what());
       if (cause == Cause::Busy)
         return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
                          std::string("cannot record the job: another process holds the jobs "
@@ -916,7 +934,7 @@ struct Server::State {
                        std::string("cannot record the job: ") + e.what());
     }
     if (!submitted) {
-      if (build.uploaded) std::filesystem::remove_all(uploadOf(build));
+      if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
       return queueFull(c, req);
     }
     const std::string& id = *submitted;
