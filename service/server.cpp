@@ -132,11 +132,6 @@ struct RenderOutcome {
   uint64_t rays = 0, steps = 0;  // Done: what it traced
 };
 
-// Renders the preview of `dag` into `output` in a child process on the
-// descriptor the catalogue validated (inherited as descriptor 3), so that a
-// DAG rewritten under the trace, or any fault of the render, ends the child
-// and never the server. Bounded in time (killed past the limit) and in
-// address space (the DAG's mapping plus config.previewMemoryBytes).
 // Whether a preview is cached: a path that cannot be looked at is an
 // Error(Io) naming it (the request's 500), never a filesystem_error.
 bool cachedPreview(const std::string& path) {
@@ -146,6 +141,11 @@ bool cachedPreview(const std::string& path) {
   return exists;
 }
 
+// Renders the preview of `dag` into `output` in a child process on the
+// descriptor the catalogue validated (inherited as descriptor 3), so that a
+// DAG rewritten under the trace, or any fault of the render, ends the child
+// and never the server. Bounded in time (killed past the limit) and in
+// address space (the DAG's mapping plus config.previewMemoryBytes).
 RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int width, int height,
                             double azimuth, double elevation, const std::string& output) {
   const auto number = [](double x) {
