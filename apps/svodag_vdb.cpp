@@ -51,8 +51,11 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
       in, "export",
       exportVdbBytes(counts, c.dag.depth, type, coloured ? c.colour->cellCount(c.dag.depth) : 0),
       memoryLimit);
+  // A file rewritten in place since it was validated stops the walk there; throwIfChanged says so.
+  uint64_t nodes = 0;
+  for (uint64_t n : counts.svoNodesPerLevel) nodes += n;
   const VoxelSet voxels =
-      compact ? decodeCompactDag(c.dag.depth, c.compactLevels) : decodeDag(c.dag);
+      compact ? decodeCompactDag(c.dag.depth, c.compactLevels, nodes) : decodeDag(c.dag);
   const std::vector<Srgb8> colours =
       coloured ? c.colour->levelColours(c.dag.depth) : std::vector<Srgb8>{};
   file.throwIfChanged();

@@ -49,7 +49,7 @@ class CompactLevelView {
       for (int o = 0; o < 4; ++o) widthsOf_[b] = uint16_t(widthsOf_[b] + width[b >> (2 * o) & 3]);
     for (int code = 1; code < 4; ++code) {
       width_[code] = width[code];
-      valueMask_[code] = width[code] == 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
+      valueMask_[code] = width[code] >= 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
     }
   }
   uint64_t size() const { return size_; }  // bytes of nodes

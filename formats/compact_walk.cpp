@@ -4,22 +4,26 @@
 #include <bit>
 #include <cstring>
 
-#include "core/error.h"
 #include "core/symmetry.h"
 
 namespace svodag {
 
 namespace {
 
-[[noreturn]] void unvalidated(uint64_t, const char*) {
-  throw Error(ErrorKind::Internal, "compact levels walked before they were validated");
-}
+// The levels lie in a mapped file, validated but rewritten in place since (`cp` over it,
+// `rsync --inplace`): a fault of the new bytes is passed over and every index below is
+// bounded, so the walk stays within the levels and ends; the owner's throwIfChanged() then
+// voids its result (exit 5, where it was exit 70 or a write past the counts).
+void changedSinceValidation(uint64_t, const char*) {}
 
 uint64_t leafAt(std::span<const uint8_t> leaves, uint64_t index) {
   uint64_t mask = 0;
-  std::memcpy(&mask, leaves.data() + 8 * index, 8);
+  if (index < leaves.size() / 8) std::memcpy(&mask, leaves.data() + 8 * index, 8);
   return mask;
 }
+
+// A transform of a changed file may lie past the 48 the tables hold.
+size_t inTables(uint64_t transform) { return transform < 48 ? size_t(transform) : 0; }
 
 // The stored octant each real octant comes from under each transform, and composition.
 struct Tables {
@@ -47,13 +51,14 @@ TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t
     std::vector<uint64_t> startsBelow;  // the level below's node offsets, ascending
     if (!childIsLeaf)
       walkCompactNodes(
-          levels[size_t(l) + 1], unvalidated, [&](uint64_t at) { startsBelow.push_back(at); },
-          [](uint64_t, uint64_t) {});
+          levels[size_t(l) + 1], changedSinceValidation,
+          [&](uint64_t at) { startsBelow.push_back(at); }, [](uint64_t, uint64_t) {});
     std::vector<uint64_t> below(childIsLeaf ? levels.back().size() / 8 : startsBelow.size(), 0);
     int64_t node = -1;  // the index of the node walked, in stored order
     uint64_t levelNodes = 0;
+    const auto pathsOf = [&](int64_t n) { return size_t(n) < paths.size() ? paths[size_t(n)] : 0; };
     walkCompactNodes(
-        levels[size_t(l)], unvalidated, [&](uint64_t) { levelNodes += paths[size_t(++node)]; },
+        levels[size_t(l)], changedSinceValidation, [&](uint64_t) { levelNodes += pathsOf(++node); },
         [&](uint64_t, uint64_t value) {
           const uint64_t position = value >> tbits;
           const uint64_t child =
@@ -61,7 +66,7 @@ TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t
                   ? position
                   : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), position) -
                              startsBelow.begin());
-          below[child] += paths[size_t(node)];
+          if (child < below.size()) below[child] += pathsOf(node);
         });
     counts.svoNodesPerLevel.push_back(levelNodes);
     paths = std::move(below);
@@ -75,7 +80,8 @@ TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t
   return counts;
 }
 
-VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels) {
+VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels,
+                          uint64_t maxNodes) {
   static const Tables tables;
   VoxelSet set;
   set.depth = depth;
@@ -85,22 +91,27 @@ VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>
   const uint64_t transformMask = (uint64_t{1} << tbits) - 1;
   const std::span<const uint8_t> leaves = levels.back();
   // Real octants in order, so the bricks come out in Morton order (canonical).
+  uint64_t nodesLeft = maxNodes;  // bytes changed since validation may hold every path
   auto visit = [&](auto& self, size_t l, uint64_t at, int t, uint64_t key) -> void {
+    if (nodesLeft == 0) return;
+    --nodesLeft;
     const CompactLevelView& view = views[l];
     const uint32_t header = view.header(at);
     for (int o = 0; o < 8; ++o) {
       const int stored = tables.octantFrom[size_t(t)][size_t(o)];
       if ((header >> (2 * stored) & 3) == 0) continue;
       const uint64_t value = view.reference(at, header, stored);
-      const int child = tables.compose[size_t(t)][size_t(value & transformMask)];
-      if (l + 1 == views.size())
+      const int child = tables.compose[size_t(t)][inTables(value & transformMask)];
+      if (l + 1 == views.size()) {
+        if (nodesLeft == 0) return;
+        --nodesLeft;
         set.bricks.push_back(
             {key << 3 | uint64_t(o), transformBrick(child, leafAt(leaves, value >> tbits))});
-      else
+      } else
         self(self, l + 1, value >> tbits, child, key << 3 | uint64_t(o));
     }
   };
-  visit(visit, 0, 0, views[0].rootTransform(), 0);
+  visit(visit, 0, 0, int(inTables(uint64_t(views[0].rootTransform()))), 0);
   return set;
 }
 

@@ -18,7 +18,8 @@ namespace svodag {
 // order: node(at) for each node's byte offset after the prefix, then
 // reference(at, value) for each of its references in octant order; a node
 // cut short or empty is fault(at, " is cut short" / " is empty"), which
-// must throw.
+// throws, or returns for bytes changed since their validation (the walk goes
+// on, each node at least 2 bytes on, every read within the level).
 template <class Fault, class Node, class Reference>
 void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node,
                       Reference&& reference) {
@@ -44,8 +45,12 @@ void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node
 
 // `levels`: the level sections, root first, leaves last, validated
 // (SvdagFile::open(path, false)). What countTree and decodeDag give for
-// the plain DAG of the same voxels, without building it.
+// the plain DAG of the same voxels, without building it. Levels rewritten in
+// place since their validation give a wrong result, never a read outside
+// them; decodeCompactDag visits at most `maxNodes` nodes and bricks (the sum
+// of countCompactTree's svoNodesPerLevel), where such bytes may hold every path.
 TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels);
-VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels);
+VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels,
+                          uint64_t maxNodes = UINT64_MAX);
 
 }  // namespace svodag

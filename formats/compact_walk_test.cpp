@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <functional>
 
 #include "core/reduce.h"
 #include "formats/compact.h"
@@ -29,6 +30,49 @@ TEST(CompactWalk, CountsAndVoxelsAreThePlainDags) {
         EXPECT_EQ(compact.voxels, plain.voxels);
         EXPECT_EQ(decodeCompactDag(depth, levels), decodeDag(dag.view())) << depth << " " << seed;
       }
+  std::filesystem::remove(path);
+}
+
+TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
+  // export --vdb walks a mapped file after its validation; one rewritten in place meanwhile
+  // was exit 70 (a node now empty), a write past the counts (a reference out of range) or a
+  // walk of every path (each node's children all node 0). Now each walk ends within the
+  // levels, within the nodes the valid file has, and throwIfChanged voids it.
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("svodag-compact-rewrite-" + std::to_string(::getpid()) + ".svdag"))
+                               .string();
+  const int depth = 9;
+  const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, 1)));
+  writeCompactSvdag(path, dag.view(), SymmetryGroup::Full, {}, "{}");
+  const SvdagFile file = SvdagFile::open(path, false);
+  const std::vector<std::span<const uint8_t>>& valid = file.contents().compactLevels;
+  uint64_t nodes = 0;
+  for (uint64_t n : countCompactTree(depth, valid).svoNodesPerLevel) nodes += n;
+  EXPECT_EQ(decodeCompactDag(depth, valid, nodes), decodeDag(dag.view()));
+  using Level = std::vector<uint8_t>;
+  const std::vector<std::pair<std::string, std::function<void(Level&)>>> rewrites = {
+      {"ones", [](Level& b) { std::fill(b.begin() + 8, b.end(), uint8_t(0xff)); }},
+      {"zeros", [](Level& b) { std::fill(b.begin() + 8, b.end(), uint8_t(0)); }},
+      {"full nodes of node 0",
+       [](Level& b) {
+         std::fill(b.begin() + 8, b.end(), uint8_t(0));
+         for (size_t at = 8; at + 1 < b.size(); at += 16) b[at] = b[at + 1] = 0xff;
+       }},
+      {"prefix", [](Level& b) { std::fill(b.begin(), b.begin() + 8, uint8_t(0xff)); }},
+  };
+  for (size_t l = 0; l < valid.size(); ++l)
+    for (const auto& [what, rewrite] : rewrites) {
+      std::vector<Level> owned;
+      for (const auto& level : valid) owned.emplace_back(level.begin(), level.end());
+      if (l + 1 == valid.size() && what == "prefix") continue;  // the leaves have none
+      rewrite(owned[l]);
+      const std::vector<std::span<const uint8_t>> levels(owned.begin(), owned.end());
+      EXPECT_NO_THROW(countCompactTree(depth, levels)) << "level " << l << ", " << what;
+      VoxelSet set;
+      EXPECT_NO_THROW(set = decodeCompactDag(depth, levels, nodes))
+          << "level " << l << ", " << what;
+      EXPECT_LE(set.bricks.size(), nodes) << "level " << l << ", " << what;
+    }
   std::filesystem::remove(path);
 }
 
