@@ -896,4 +896,101 @@ TEST(GltfScope, CamerasAndLightsAreIgnored) {
   EXPECT_EQ(t[0].v[1], (Point3{1, 0, 0}));
 }
 
+TEST(MtlAttack, AFaultyLineOfAnUnusedMaterialIsNoFault) {
+  // A map_Kd option not supported, a Kd that is no colour: they failed the mesh from the
+  // MTL's read, where the unused material's missing texture did not.
+  writeFile("lines.png", "not read by this test");
+  const std::string mtl = writeFile(
+      "lines.mtl", "newmtl used\nKd 0.25 0.5 1\nnewmtl scaled\nmap_Kd -s 2 2 2 " + tempPrefix() +
+                       "lines.png\nnewmtl unknown\nmap_Kd -x 1 " + tempPrefix() +
+                       "lines.png\nnewmtl spectral\nKd spectral x.rfl 1.0\nnewmtl two\nKd 1 0\n"
+                       "newmtl nameless\nmap_Kd -clamp on\n");
+  const auto objUsing = [&](const std::string& material) {
+    return writeFile("lines-" + material + ".obj",
+                     "mtllib " + tempPrefix() +
+                         "lines.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nusemtl " + material +
+                         "\nf 1/1 2/1 3/1\n");
+  };
+  auto stream = openTriangleStream(objUsing("used"), withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 4), 1u);
+  EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{0.25f, 0.5f, 1}));
+  EXPECT_TRUE(stream->textures().empty());
+  // A face of each: its line's error, as before.
+  EXPECT_EQ(streamError(objUsing("scaled"), withColour()),
+            mtl + ":4: map_Kd option -s (a texture offset or scale) is not supported");
+  EXPECT_EQ(streamError(objUsing("unknown"), withColour()),
+            mtl + ":6: map_Kd option -x is not known");
+  EXPECT_EQ(streamError(objUsing("spectral"), withColour()),
+            mtl + ":8: Kd needs 1 or 3 finite numbers");
+  EXPECT_EQ(streamError(objUsing("two"), withColour()),
+            mtl + ":10: Kd needs 1 or 3 finite numbers");
+  EXPECT_EQ(streamError(objUsing("nameless"), withColour()),
+            mtl + ":12: map_Kd without a file name");
+}
+
+TEST(MtlAttack, AKdOfOneNumberIsThatGrey) {
+  // The MTL spec: "Kd r g b ... if only r is specified, g and b are assumed equal to r" (it
+  // was refused, "Kd needs 3 finite numbers").
+  writeFile("grey.mtl", "newmtl grey\nKd 0.5\nnewmtl noted\nKd 0.25 # a comment\n");
+  for (const auto& [material, value] :
+       std::vector<std::pair<std::string, float>>{{"grey", 0.5f}, {"noted", 0.25f}}) {
+    auto stream = openTriangleStream(
+        writeFile("grey.obj", "mtllib " + tempPrefix() +
+                                  "grey.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl " + material +
+                                  "\nf 1 2 3\n"),
+        withColour());
+    std::vector<Triangle> part;
+    ASSERT_EQ(stream->next(part, 4), 1u);
+    EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{value, value, value})) << material;
+  }
+}
+
+TEST(MtlAttack, AFaceDroppedUnderSkipBadDoesNotUseItsMaterial) {
+  // --skip-bad drops a face of a NaN vertex or of two corners: its material's missing
+  // texture or bad Kd failed the build, and its texture was listed (so decoded), though no
+  // triangle used it.
+  writeFile("dropped.png", "not read by this test");
+  std::filesystem::remove(tempPath("dropped-gone.png"));
+  writeFile("dropped.mtl", "newmtl ok\nKd 0.25 0.5 1\nnewmtl gone\nmap_Kd " + tempPrefix() +
+                               "dropped-gone.png\nnewmtl wide\nKd 255 0 0\nnewmtl listed\n"
+                               "map_Kd " +
+                               tempPrefix() + "dropped.png\n");
+  const std::string obj = writeFile(
+      "dropped.obj", "mtllib " + tempPrefix() +
+                         "dropped.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv nan 0 0\nvt 0 0\n"
+                         "usemtl ok\nf 1 2 3\nusemtl gone\nf 1/1 2/1 4/1\nusemtl wide\nf 1 2\n"
+                         "usemtl listed\nf 1/1 4/1 2/1\n");
+  ReadOptions skip = withColour();
+  skip.skipBad = true;
+  auto stream = openTriangleStream(obj, skip);
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 8), 1u);
+  EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{0.25f, 0.5f, 1}));
+  EXPECT_EQ(stream->next(part, 8), 0u);
+  EXPECT_EQ(stream->skippedTriangles(), 3u);
+  EXPECT_TRUE(stream->textures().empty());
+  EXPECT_EQ(meshSideFiles(*stream), std::vector<std::string>{tempPath("dropped.mtl")});
+}
+
+TEST(ObjAttack, AUsemtlBeforeItsLibraryColoursItsFacesWithoutAWarning) {
+  // The faces after the mtllib take the material (it was so), but the usemtl was warned
+  // "its faces are uncoloured"; a material no library has is warned at its first face.
+  writeFile("late.mtl", "newmtl a\nKd 0.25 0.5 1\n");
+  const std::string late =
+      writeFile("late.obj", "usemtl a\nmtllib " + tempPrefix() +
+                                "late.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nusemtl nowhere\n"
+                                "f 1 2 3\n");
+  auto stream = openTriangleStream(late, withColour());
+  std::vector<Triangle> part;
+  ASSERT_EQ(stream->next(part, 8), 2u);
+  EXPECT_EQ(stream->colours()->at(0).corner[0], (LinearRgb{0.25f, 0.5f, 1}));
+  EXPECT_FALSE(stream->colours()->at(1).coloured);
+  EXPECT_EQ(
+      stream->warnings(),
+      std::vector<std::string>{late + ":8: usemtl 'nowhere': no such material in the libraries "
+                                      "read before this face; its faces are uncoloured (the first "
+                                      "such face)"});
+}
+
 }  // namespace svodag

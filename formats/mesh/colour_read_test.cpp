@@ -265,7 +265,10 @@ TEST(ColourRead, ObjColourFaultsNameTheFileAndThePlace) {
           "/d.obj:7: face 0: corner '2/2': texture coordinate index 2 out of range (1 texture "
           "coordinates)");
   std::ofstream(dir + "/opt.mtl") << "newmtl a\nmap_Kd -s 2 2 1 t.png\n";
-  EXPECT_EQ(streamError(withColour(), obj("e.obj", "mtllib opt.mtl\n")),
+  // A face of the material: an unused material's option is no fault.
+  EXPECT_EQ(streamError(withColour(), obj("e.obj",
+                                          "mtllib opt.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n"
+                                          "usemtl a\nf 1/1 2/1 3/1\n")),
             dir + "/opt.mtl:2: map_Kd option -s (a texture offset or scale) is not supported");
   // An MTL that is not there: the shape is read, uncoloured, with a warning.
   const std::string lone =

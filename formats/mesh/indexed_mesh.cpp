@@ -212,6 +212,7 @@ class IndexedTriangleStream final : public TriangleStream {
           break;
         case IndexedMeshParser::Item::Polygon:
           if (colour_) parser_->polygonSurface(surface_);
+          surfaceUsed_ = false;
           if (resolvePolygon(*parser_, written_, vertices_.size(), skipBad_, resolved_)) {
             face_.startPolygon(*parser_, resolved_, vertexAt);
           } else {
@@ -221,6 +222,7 @@ class IndexedTriangleStream final : public TriangleStream {
           break;
         case IndexedMeshParser::Item::Strip:
           if (colour_) parser_->polygonSurface(surface_);
+          surfaceUsed_ = false;
           resolveStrip(*parser_, written_, vertices_.size(), skipBad_, resolved_);
           face_.startStrip(resolved_);
           break;
@@ -260,6 +262,8 @@ class IndexedTriangleStream final : public TriangleStream {
       ++skipped_;
       return;
     }
+    if (colour_ && !surfaceUsed_) parser_->surfaceUsed(surface_);
+    surfaceUsed_ = true;
     out.push_back(triangle);
     if (colour_) colours_.push_back(surfaceOf(t, corners));
   }
@@ -287,6 +291,7 @@ class IndexedTriangleStream final : public TriangleStream {
   bool colour_;
   std::vector<LinearRgb> vertexColours_;       // one per vertex, when vertices have colour
   IndexedMeshParser::PolygonSurface surface_;  // of the face being split
+  bool surfaceUsed_ = false;                   // a triangle of that face has been read
   std::vector<SurfaceColour> colours_;         // of the last batch
   VertexStore vertices_;
   std::vector<int64_t> written_;

@@ -53,6 +53,10 @@ class IndexedMeshParser {
   virtual void polygonSurface(PolygonSurface& s) const {
     s.coloured = false, s.texture = -1, s.uv.clear();
   }
+  // Called before the first triangle of that polygon is read (never for one
+  // whose triangles are all dropped under skipBad): a parser may refuse the
+  // surface (OBJ: its material's fault) or settle it (its texture listed).
+  virtual void surfaceUsed(PolygonSurface&) {}
   virtual std::vector<TextureRef> textures() const { return {}; }
   virtual std::vector<std::string> filesRead() const { return {}; }  // TriangleStream's
 

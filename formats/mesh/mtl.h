@@ -14,9 +14,10 @@ namespace svodag {
 struct MtlMaterial {
   LinearRgb kd{1.0f, 1.0f, 1.0f};
   int32_t texture = -1;  // into MtlTextures::named, or -1
-  // Why its Kd is no colour ("m.mtl:2: Kd is 255, outside [0, 1]") and why its
-  // map_Kd cannot be read ("m.mtl:3: texture .../gone.png: No such file or
-  // directory"): thrown when a face uses the material, not before.
+  // Why its Kd is no colour ("m.mtl:2: Kd is 255, outside [0, 1]", "Kd needs 1
+  // or 3 finite numbers") and why its map_Kd cannot be read ("m.mtl:3: texture
+  // .../gone.png: No such file or directory", an option not supported): thrown
+  // when a triangle of a face that uses the material is read, not before.
   std::string kdFault, textureFault;
 };
 
@@ -44,8 +45,9 @@ struct MtlTextures {
 // Reads the MTL at `path` into
 // `materials`, adding its textures to `textures`; a texture is resolved
 // against the MTL's folder (under `sideFilesUnder` unless it is empty:
-// side_files.h); one that is not a readable regular file is the material's
-// textureFault, a Kd outside [0, 1] its kdFault. Throws Error(Input) naming the file and line.
+// side_files.h); a fault of a Kd or map_Kd line (a Kd outside [0, 1], a texture that is
+// not a readable regular file) is the material's kdFault or textureFault. Throws
+// Error(Input) naming the file and line for the rest (a Kd before any newmtl).
 void readMtl(const std::string& path, std::map<std::string, MtlMaterial>& materials,
              MtlTextures& textures, const std::string& sideFilesUnder);
 

@@ -100,9 +100,6 @@ class ObjParser final : public IndexedMeshParser {
 
   void readFace(const char* p, const char* end, std::vector<int64_t>& polygon) {
     polygon.clear();
-    if (colour_ && material_ && !material_->kdFault.empty()) throwInputError(material_->kdFault);
-    if (colour_ && material_ && !material_->textureFault.empty())
-      throwInputError(material_->textureFault);
     const bool textured = colour_ && material_ && material_->texture >= 0;
     surface_.uv.clear();
     for (p = text::skipBlanks(p, end); p < end && *p != '#'; p = text::skipBlanks(p, end)) {
@@ -118,7 +115,7 @@ class ObjParser final : public IndexedMeshParser {
     }
     surface_.coloured = colour_ && material_;
     surface_.colour = material_ ? material_->kd : LinearRgb{};
-    surface_.texture = textured ? textures_.use(material_->texture) : -1;
+    surface_.texture = textured ? material_->texture : -1;  // into textures_.named till used
   }
 
   // The texture coordinate that the corner at `corner` names after its '/' (p is past the vertex
@@ -185,15 +182,26 @@ class ObjParser final : public IndexedMeshParser {
     materialName_ = std::string(text::nextWord(p, end));
     const auto found = materials_.find(materialName_);
     material_ = found == materials_.end() ? nullptr : &found->second;
-    if (!material_ && unknownMaterials_++ == 0)
-      warn(where() + ": usemtl '" + materialName_ +
-           "': no such material in the libraries read before it; its faces are "
-           "uncoloured (the first such usemtl)");
   }
 
  public:
   bool readsColour() const override { return colour_; }
   void polygonSurface(PolygonSurface& s) const override { s = surface_; }
+  // A face's material is checked, and its texture listed, only once a triangle of the face
+  // is read: under skipBad a face of NaN vertices or too few corners does not use it.
+  void surfaceUsed(PolygonSurface& s) override {
+    if (!colour_) return;
+    if (!material_) {
+      if (!materialName_.empty() && unknownMaterials_++ == 0)
+        warn(where() + ": usemtl '" + materialName_ +
+             "': no such material in the libraries read before this face; its faces are "
+             "uncoloured (the first such face)");
+      return;
+    }
+    if (!material_->kdFault.empty()) throwInputError(material_->kdFault);
+    if (!material_->textureFault.empty()) throwInputError(material_->textureFault);
+    if (s.texture >= 0) s.texture = textures_.use(s.texture);
+  }
   std::vector<TextureRef> textures() const override { return textures_.list; }
   std::vector<std::string> filesRead() const override {
     return {librariesRead_.begin(), librariesRead_.end()};

@@ -40,7 +40,6 @@ TriangleMesh readDraco(const std::string& path);
 // Every message of malformed input: "scan.ply: face 12: ...".
 [[noreturn]] void throwInputError(const std::string& message);
 // A float colour channel past isColourFraction (surface_colour.h): "WHAT is 128, outside [0, 1]".
-std::string colourOutside(const std::string& what, double value);
 [[noreturn]] void throwColourOutside(const std::string& what, double value);
 
 // No coordinate is NaN or infinite.

@@ -18,14 +18,10 @@ void throwInputError(const std::string& message) {
   throw Error(ErrorKind::Input, message);
 }
 
-std::string colourOutside(const std::string& what, double value) {
+void throwColourOutside(const std::string& what, double value) {
   char text[32];
   std::snprintf(text, sizeof text, "%.9g", value);
-  return what + " is " + text + ", outside [0, 1]";
-}
-
-void throwColourOutside(const std::string& what, double value) {
-  throwInputError(colourOutside(what, value));
+  throwInputError(what + " is " + text + ", outside [0, 1]");
 }
 
 MeshFormat meshFormatOf(const std::string& path) {
