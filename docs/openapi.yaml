@@ -319,6 +319,9 @@ paths:
         '200': {description: the picture, content: {image/png: {}}}
         '404': {$ref: '#/components/responses/NotFound'}
         '503': {$ref: '#/components/responses/Unavailable'}
+        '507':
+          description: the picture could not be stored in the preview cache, its disk full (nothing is cached; the same request once there is room renders it)
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}

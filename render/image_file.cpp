@@ -1,5 +1,6 @@
 #include "render/image_file.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
@@ -19,14 +20,16 @@ void writeImage(const Image& image, const std::string& path) {
   std::string extension = target.extension().string();
   std::transform(extension.begin(), extension.end(), extension.begin(),
                  [](unsigned char c) { return char(std::tolower(c)); });
-  const std::string temporary =
-      (target.parent_path() /
-       ("." + target.stem().string() + temporarySuffix() + target.extension().string()))
-          .string();
-  auto out = OIIO::ImageOutput::create(path);
+  // Encoded in memory, then written by AtomicFileWriter: OpenImageIO's PNG writer let a full
+  // disk pass (a preview cached as an empty file, served with 200), and says no errno.
+  std::vector<unsigned char> encoded;
+  OIIO::Filesystem::IOVecOutput memory(encoded);
+  auto out = OIIO::ImageOutput::create(path, &memory);
   if (!out)
     throw Error(ErrorKind::Usage,
                 path + ": cannot write images of this kind (" + OIIO::geterror() + ")");
+  if (!out->supports("ioproxy"))
+    throw Error(ErrorKind::Usage, path + ": cannot write images of this kind into memory");
   const size_t pixels = size_t(image.width) * size_t(image.height);
   bool ok;
   if (extension == ".exr") {
@@ -45,26 +48,20 @@ void writeImage(const Image& image, const std::string& path) {
       c[3] = image.alpha[p];
       c[4] = image.depth[p];
     }
-    ok = out->open(temporary, spec) && out->write_image(OIIO::TypeDesc::FLOAT, channels.data());
+    ok = out->open(path, spec) && out->write_image(OIIO::TypeDesc::FLOAT, channels.data());
   } else {
     const OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
     std::vector<uint8_t> rgb(pixels * 3);
     for (size_t i = 0; i < rgb.size(); ++i)
       rgb[i] = uint8_t(std::lround(std::clamp(image.rgb[i], 0.0f, 1.0f) * 255));
-    ok = out->open(temporary, spec) && out->write_image(OIIO::TypeDesc::UINT8, rgb.data());
+    ok = out->open(path, spec) && out->write_image(OIIO::TypeDesc::UINT8, rgb.data());
   }
-  if (!ok || !out->close()) {
-    const std::string why = out->geterror();
-    std::error_code ignored;
-    std::filesystem::remove(temporary, ignored);
-    throw Error(ErrorKind::Io, path + ": cannot write the image: " + why);
-  }
-  std::error_code error;
-  std::filesystem::rename(temporary, path, error);
-  if (error) {
-    std::filesystem::remove(temporary, error);
-    throw Error(ErrorKind::Io, path + ": cannot rename the image into place");
-  }
+  if (!ok || !out->close())
+    throw Error(ErrorKind::Io, path + ": cannot write the image: " + out->geterror());
+  // A full disk is an IoError of ENOSPC naming the file (and the CLI's disk-full line).
+  AtomicFileWriter file(path);
+  file.write(encoded.data(), encoded.size());
+  file.commit();
 }
 
 }  // namespace svodag

@@ -129,6 +129,7 @@ std::string dumpJson(const Json& j) {
 struct RenderOutcome {
   enum Kind { Done, Changed, Failed, Died } kind = Failed;
   std::string message;           // Failed: the renderer's error, naming the DAG; Died: why
+  bool diskFull = false;         // Failed for a full disk: its last line says so (jobs.h)
   uint64_t rays = 0, steps = 0;  // Done: what it traced
 };
 
@@ -234,6 +235,9 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
                           ? "the renderer failed (exit " + std::to_string(code) + ")"
                           : text.substr(at + prefix.size(),
                                         end == std::string::npos ? end : end - at - prefix.size());
+    std::string last = text.substr(0, text.find_last_not_of('\n') + 1);
+    last = last.substr(last.rfind('\n') + 1);  // npos + 1: the whole text
+    outcome.diskFull = failedForLackOfDisk(code, last);
   }
   return outcome;
 }
@@ -689,7 +693,10 @@ struct Server::State {
                 "the DAG " + dag.id + " changed while its preview was rendered; try again",
                 {{"Retry-After", "1"}});
           if (outcome.kind != RenderOutcome::Done)
-            return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR, "preview: " + outcome.message);
+            return sendError(
+                c, req,
+                outcome.diskFull ? MHD_HTTP_INSUFFICIENT_STORAGE : MHD_HTTP_INTERNAL_SERVER_ERROR,
+                "preview: " + outcome.message);
           std::filesystem::rename(rendering, path);
           previewRays += outcome.rays;
           previewSteps += outcome.steps;

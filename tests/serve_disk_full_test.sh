@@ -26,7 +26,10 @@
 #   - --disk-reserve: uploads that would take the free space under it are
 #     507, and a queued job does not start into it while another build runs;
 #   - a server killed while a build runs starts again on a full disk;
-#   - a server killed while an upload arrives removes it when it starts again.
+#   - a server killed while an upload arrives removes it when it starts again;
+#   - a preview (and `svodag render`) whose picture meets the full disk is
+#     507 (exit 5 and the disk-full line), nothing cached, and the picture
+#     once there is room (it was a 200 of no bytes, cached and served so).
 # Every client and build is held at a known point: a raw client sends half
 # its body and waits for the test, a build stops at SVODAG_CRASH_AT.
 #   tests/serve_disk_full_test.sh SVODAG SVODAG_SERVE MESH
@@ -423,5 +426,23 @@ pid=
 exec 10<&-
 serve_here
 uploads_empty "a server started again"
+
+# --- a preview whose picture meets the full disk ----------------------------------------
+fill
+preview="/v1/dags/$again/preview.png?width=32&height=32"
+[ "$(code GET "$preview")" = 507 ] || fail "a preview on a full disk: $(cat "$work/body")"
+grep -q 'previews/.rendering-[0-9]*.png: write failed at byte 0: No space left on device' "$work/body" ||
+  fail "its message: $(cat "$work/body")"
+[ -z "$(ls -A "$root/.svodag-serve/previews")" ] ||
+  fail "cached on a full disk: $(ls -la "$root/.svodag-serve/previews")"
+rc=0
+"$svodag" render "$root/$again.svdag" -o "$root/r.png" --width 32 --height 32 2>"$work/render.err" || rc=$?
+[ "$rc" = 5 ] && [ "$(tail -n 1 "$work/render.err")" = "svodag: failure-kind: disk-full" ] ||
+  fail "svodag render on a full disk exited $rc: $(cat "$work/render.err")"
+[ ! -e "$root/r.png" ] || fail "svodag render left r.png on a full disk"
+unfill
+[ "$(code GET "$preview")" = 200 ] || fail "the preview once there is room: $(cat "$work/body")"
+[ "$(head -c 8 "$work/body" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] ||
+  fail "the preview is no PNG: $(stat -c %s "$work/body") bytes"
 stop_server
 echo "$name: ok"
