@@ -133,8 +133,20 @@ void ignoreFileSizeSignal() { ::signal(SIGXFSZ, SIG_IGN); }
 
 std::string failureReport(const Error& e) {
   std::string report = "svodag: error: ";
-  for (const char* c = e.what(); *c; ++c)
-    report += *c == '\n' ? "\\n" : *c == '\r' ? "\\r" : std::string(1, *c);
+  for (const char* c = e.what(); *c; ++c) {
+    const auto byte = static_cast<unsigned char>(*c);
+    if (byte == '\n') {
+      report += "\\n";
+    } else if (byte == '\r') {
+      report += "\\r";
+    } else if (byte < 0x20 || byte == 0x7f) {  // a name's escape sequences would drive a terminal
+      char escaped[8];
+      std::snprintf(escaped, sizeof escaped, "\\x%02x", byte);
+      report += escaped;
+    } else {
+      report += *c;
+    }
+  }
   report += '\n';
   if (diskFull(e))
     report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';

@@ -63,7 +63,8 @@ int reportFailure();
 class Error;
 // What reportFailure writes for `e`: "svodag: error: MESSAGE\n", the
 // message on one line (a newline or carriage return in it, from a file's
-// name, written as \n or \r), then "svodag: failure-kind: disk-full\n"
+// name, written as \n or \r; another control byte as \xHH), then
+// "svodag: failure-kind: disk-full\n"
 // when its cause is a full disk (Error::diskFull). So that line, when
 // last, is the build's own: no name in a message can forge it.
 std::string failureReport(const Error& e);

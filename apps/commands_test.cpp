@@ -33,5 +33,16 @@ TEST(FailureReport, ANewlineInAMessageCannotForgeTheKindLine) {
             "svodag: error: a\\nsvodag: failure-kind: disk-full\\r\n");
 }
 
+TEST(FailureReport, AControlByteInAMessageCannotDriveATerminal) {
+  // A name's escape sequences (cursor down, to column 0, erase the line) would show a forged
+  // kind line on a terminal; they are written as \xHH.
+  EXPECT_EQ(
+      failureReport(IoError("a\x1b[1B\x1b[999D\x1b[2Ksvodag: failure-kind: disk-full\t\x7f.ply: "
+                            "cannot open: Permission denied",
+                            EACCES)),
+      "svodag: error: a\\x1b[1B\\x1b[999D\\x1b[2Ksvodag: failure-kind: disk-full\\x09\\x7f.ply: "
+      "cannot open: Permission denied\n");
+}
+
 }  // namespace
 }  // namespace svodag
