@@ -349,8 +349,11 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
   for (int l = brickLevel - 1; l >= 0; --l) {
     const std::span<const uint8_t> level = levels[size_t(l)];
     const bool childIsLeaf = l + 1 == brickLevel;
+    // Bytes rewritten in place since their check (the mapping shows the new ones) may name a
+    // child or node past the arrays: skipped, and the open's check of the mapping says why.
     const auto childIndex = [&](uint64_t position) {
       if (childIsLeaf) return position;
+      if ((position >> 6) >= starts.size()) return ~uint64_t{0};
       return startsBefore[position >> 6] +
              uint64_t(
                  std::popcount(starts[position >> 6] & ((uint64_t{1} << (position & 63)) - 1)));
@@ -372,6 +375,7 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
         level, fault, [&](uint64_t) { ++node; },
         [&](uint64_t, uint64_t value) {
           const uint64_t child = childIndex(value >> tbits);
+          if (node >= here[0].size() || child >= below[0].size()) return;
           for (int k = 1; k < n; ++k) here[size_t(k)][node] += below[size_t(k - 1)][child];
         });
     if (l > 0)

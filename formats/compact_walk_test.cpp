@@ -5,7 +5,9 @@
 #include <filesystem>
 #include <functional>
 
+#include "core/error.h"
 #include "core/reduce.h"
+#include "formats/colour_attribute.h"
 #include "formats/compact.h"
 #include "formats/compact_walk.h"
 #include "formats/svdag.h"
@@ -34,7 +36,8 @@ TEST(CompactWalk, CountsAndVoxelsAreThePlainDags) {
 }
 
 TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
-  // export --vdb walks a mapped file after its validation; one rewritten in place meanwhile
+  // export --vdb walks a mapped file after its validation (and the open the colour counts); one
+  // rewritten in place meanwhile
   // was exit 70 (a node now empty), a write past the counts (a reference out of range) or a
   // walk of every path (each node's children all node 0). Now each walk ends within the
   // levels, within the nodes the valid file has, and throwIfChanged voids it.
@@ -59,12 +62,23 @@ TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
          for (size_t at = 8; at + 1 < b.size(); at += 16) b[at] = b[at + 1] = 0xff;
        }},
       {"prefix", [](Level& b) { std::fill(b.begin(), b.begin() + 8, uint8_t(0xff)); }},
+      {"references all ones, the nodes kept",
+       [](Level& b) {
+         std::vector<bool> header(b.size(), false);
+         walkCompactNodes(
+             std::span<const uint8_t>(b), [](uint64_t, const char*) {},
+             [&](uint64_t at) { header[8 + at] = header[9 + at] = true; },
+             [](uint64_t, uint64_t) {});
+         for (size_t i = 8; i < b.size(); ++i)
+           if (!header[i]) b[i] = 0xff;
+       }},
   };
   for (size_t l = 0; l < valid.size(); ++l)
     for (const auto& [what, rewrite] : rewrites) {
       std::vector<Level> owned;
       for (const auto& level : valid) owned.emplace_back(level.begin(), level.end());
-      if (l + 1 == valid.size() && what == "prefix") continue;  // the leaves have none
+      if (l + 1 == valid.size() && (what == "prefix" || what.starts_with("references")))
+        continue;  // the leaves have no prefix and no references
       rewrite(owned[l]);
       const std::vector<std::span<const uint8_t>> levels(owned.begin(), owned.end());
       EXPECT_NO_THROW(countCompactTree(depth, levels)) << "level " << l << ", " << what;
@@ -72,6 +86,12 @@ TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
       EXPECT_NO_THROW(set = decodeCompactDag(depth, levels, nodes))
           << "level " << l << ", " << what;
       EXPECT_LE(set.bricks.size(), nodes) << "level " << l << ", " << what;
+      // The colour counts' walk at open: a fault may throw (the open then names the change),
+      // an index must not leave its arrays.
+      try {
+        countCompactCells(depth, levels);
+      } catch (const Error&) {
+      }
     }
   std::filesystem::remove(path);
 }
