@@ -12,7 +12,6 @@
 #include <new>
 
 #include "core/error.h"
-#include "core/io_error.h"
 
 namespace svodag {
 
@@ -148,7 +147,7 @@ std::string failureReport(const Error& e) {
     }
   }
   report += '\n';
-  if (diskFull(e))
+  if (e.diskFull())
     report += std::string(kFailureKindPrefix) + std::string(kFailureKindDiskFull) + '\n';
   return report;
 }
