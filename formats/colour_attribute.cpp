@@ -373,7 +373,8 @@ CellCounts countCompactCells(int depth, const std::vector<std::span<const uint8_
         [&](uint64_t, uint64_t value) {
           const uint64_t child = childIndex(value >> tbits);
           for (int k = 1; k < n; ++k) here[size_t(k)][node] += below[size_t(k - 1)][child];
-        });
+        },
+        levels[size_t(l) + 1], childIsLeaf);
     if (l > 0)
       for (uint64_t i = 0; i < here[0].size(); ++i)
         for (int k = 2; k < n; ++k) out.perLevel[size_t(l)].push_back(here[size_t(k)][i]);
@@ -562,8 +563,9 @@ struct CompactCountLevels {
       throw Error(ErrorKind::Internal,
                   "compact colour counts: node at byte " + std::to_string(at) + why);
     };
-    walkCompactNodes(levels[size_t(l)], fault, node,
-                     [&](uint64_t, uint64_t value) { child(value >> tbits); });
+    walkCompactNodes(
+        levels[size_t(l)], fault, node, [&](uint64_t, uint64_t value) { child(value >> tbits); },
+        levels[size_t(l) + 1], size_t(l) + 2 == levels.size());
   }
 };
 
@@ -818,7 +820,7 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
           [&](uint64_t at) { starts[at >> 6] |= uint64_t{1} << (at & 63); },
           [](uint64_t, uint64_t) {});
       addStarts(std::move(starts));
-      a.compact_.emplace_back(level);
+      a.compact_.emplace_back(level, compactLevels[size_t(l) + 1], l + 2 == int(compactLevels.size()));
     }
     a.compactLeaves_ = compactLevels.back();
     a.transformBits_ = transformBits(SymmetryGroup(compactLevels[0][3]));

@@ -27,9 +27,10 @@ uint64_t getLittle(const uint8_t* at, int bytes) {
 
 int bitsFor(uint64_t value) { return std::max(1, 64 - std::countl_zero(value)); }
 
-// The three widths, in bits, that make a level's references smallest, given
-// how many references need 1..64 bits; ties go to the lexicographically least.
-std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing) {
+// The three widths (layout 1: two, the third 0), in bits, that make a
+// level's references smallest, given how many references need 1..64 bits;
+// ties go to the lexicographically least.
+std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int layout) {
   std::array<uint64_t, 65> atMost{};  // references needing at most b bits
   int widest = 1;
   for (int b = 1; b <= 64; ++b) {
@@ -38,6 +39,17 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing) {
   }
   std::array<uint8_t, 3> best{};
   uint64_t bestCost = UINT64_MAX;
+  if (layout == compact::kLayoutFollows) {
+    for (int w1 = 1; w1 <= 63; ++w1)
+      for (int w2 = std::max(w1 + 1, widest); w2 <= 64; ++w2) {
+        const uint64_t cost = atMost[w1] * uint64_t(w1) + (atMost[64] - atMost[w1]) * uint64_t(w2);
+        if (cost < bestCost) {
+          bestCost = cost;
+          best = {uint8_t(w1), uint8_t(w2), 0};
+        }
+      }
+    return best;
+  }
   for (int w1 = 1; w1 <= 62; ++w1)
     for (int w2 = w1 + 1; w2 <= 63; ++w2)
       for (int w3 = std::max(w2 + 1, widest); w3 <= 64; ++w3) {
@@ -54,7 +66,7 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing) {
 int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
   const int needed = bitsFor(value);
   for (int k = 0; k < 3; ++k)
-    if (needed <= widths[k]) return k + 1;
+    if (widths[k] != 0 && needed <= widths[k]) return k + 1;
   return 0;  // unreachable: the widest width covers every reference
 }
 
@@ -88,45 +100,42 @@ class BitWriter {
 };
 
 // One node's bytes: its header (a width code per set octant) and its
-// references, `valueOf(s)` the s-th child's value (reference << B | transform).
-template <class ValueOf>
-void appendNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths, uint8_t mask,
-                ValueOf&& valueOf) {
+// references; `places[s]`, `transforms[s]`: the s-th child's. In layout 1 a
+// child whose position is its previous sibling's end gets code 3 and only
+// its transform's bits.
+void appendNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
+                SymmetryGroup group, uint8_t mask, const uint64_t* places,
+                const uint8_t* transforms, int layout) {
+  const int tbits = transformBits(group);
   uint32_t header = 0;
   std::array<int, 8> codes{};
+  std::array<uint64_t, 8> values{};
   int slot = 0;
   for (int o = 0; o < 8; ++o) {
     if (!(mask >> o & 1)) continue;
-    codes[slot] = codeFor(widths, valueOf(slot));
+    values[slot] = compact::placePosition(places[slot]) << tbits | transforms[slot];
+    codes[slot] = compactChildFollows(layout, places, slot) ? 3 : codeFor(widths, values[slot]);
     header |= uint32_t(codes[slot]) << (2 * o);
     ++slot;
   }
   BitWriter bits(bytes);
   bits.put(header, 16);
-  for (int s = 0; s < slot; ++s) bits.put(valueOf(s), widths[codes[s] - 1]);
+  for (int s = 0; s < slot; ++s)
+    if (codes[s] == 3 && layout == compact::kLayoutFollows)
+      bits.put(transforms[s], tbits);
+    else
+      bits.put(values[s], widths[codes[s] - 1]);
   bits.finish();
 }
 
-// `bits` bits from bit `bit` of `base`, whose first `size` bytes may be read.
-uint64_t getBits(const uint8_t* base, uint64_t size, uint64_t bit, int bits) {
-  if (bits <= 56 && bit / 8 + 8 <= size) {  // one unaligned load holds them
-    uint64_t word;
-    std::memcpy(&word, base + bit / 8, 8);
-    return word >> (bit % 8) & ((uint64_t{1} << bits) - 1);
-  }
-  uint64_t value = 0;
-  for (int i = 0; i < bits; ++i, ++bit) value |= uint64_t(base[bit / 8] >> (bit % 8) & 1) << i;
-  return value;
-}
-
 // Each level's nodes in stored order: most referenced first, then canonical index.
-std::vector<std::vector<uint32_t>> storedOrder(const SymDag& dag) {
+std::vector<std::vector<uint32_t>> storedOrder(const SymDag& dag, int layout) {
   const int levels = dag.levelCount();
   std::vector<std::vector<uint32_t>> order(levels);
   order[0] = {0};
   for (int l = 1; l < levels; ++l)
     order[l] = compactStoredOrder(l + 1 == levels ? dag.leaves.size() : dag.interior[l].nodeCount(),
-                                  dag.interior[l - 1]);
+                                  dag.interior[l - 1], layout);
   return order;
 }
 
@@ -142,6 +151,35 @@ struct ParsedNode {
   std::array<SymChild, 8> kids{};  // child index in the level below's stored order
 };
 
+// Layout 1: the nodes of level l + 1 referenced once, in stored order, must
+// follow their parents' canonical order, then octant. `parsed`: level l's
+// nodes in stored order; `canonicalOf`: their canonical indices; `starts`:
+// level l + 1's node offsets (empty: the leaves).
+void checkOnceOrder(const std::string& name, int l, int levels,
+                    const std::vector<ParsedNode>& parsed, const std::vector<uint32_t>& canonicalOf,
+                    size_t belowNodes, const std::vector<uint64_t>& starts) {
+  std::vector<uint8_t> count(belowNodes, 0);  // references, up to 2
+  std::vector<uint64_t> parent(belowNodes, 0);
+  for (size_t i = 0; i < parsed.size(); ++i)
+    for (int s = 0, n = std::popcount(parsed[i].mask); s < n; ++s) {
+      const uint32_t child = parsed[i].kids[size_t(s)].node;
+      if (count[child] < 2) ++count[child];
+      parent[child] = uint64_t(canonicalOf[i]) << 3 | uint64_t(s);
+    }
+  bool first = true;
+  uint64_t last = 0;
+  for (size_t j = 0; j < belowNodes; ++j) {
+    if (count[j] != 1) continue;
+    if (!first && parent[j] < last)
+      fail(name, l + 1, levels,
+           (starts.empty() ? "leaf " + std::to_string(j)
+                           : "node at byte " + std::to_string(starts[j])) +
+               ": referenced once, but stored out of its parent's order (layout 1)");
+    first = false;
+    last = parent[j];
+  }
+}
+
 }  // namespace
 
 uint64_t CompactLevels::bytes() const {
@@ -152,21 +190,25 @@ uint64_t CompactLevels::bytes() const {
 
 int compactReferenceBits(uint64_t value) { return bitsFor(value); }
 
-std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing) {
-  return chooseWidths(needing);
+std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing,
+                                              int layout) {
+  return chooseWidths(needing, layout);
 }
 
 std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
-                                        uint8_t rootTransform) {
-  return {widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform, 0, 0, 0};
+                                        uint8_t rootTransform, int layout) {
+  return {widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform,
+          uint8_t(layout), 0, 0};
 }
 
 void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
-                       uint8_t mask, const uint64_t* values) {
-  appendNode(bytes, widths, mask, [&](int s) { return values[s]; });
+                       SymmetryGroup group, uint8_t mask, const uint64_t* places,
+                       const uint8_t* transforms, int layout) {
+  appendNode(bytes, widths, group, mask, places, transforms, layout);
 }
 
-std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above) {
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
+                                         std::span<const uint32_t> aboveByRank) {
   std::vector<uint64_t> count(nodes, 0);
   for (const SymChild& c : above.children) ++count[c.node];
   std::vector<uint32_t> order(nodes);
@@ -175,35 +217,52 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above) 
     std::iota(order.begin(), order.end(), 0u);
     std::stable_sort(order.begin(), order.end(),
                      [&](uint32_t a, uint32_t b) { return count[a] > count[b]; });
-    return order;
+  } else {
+    // The same order by counting: most referenced first, by index among equal counts.
+    std::vector<uint32_t> start(size_t(most) + 2, 0);  // start[most - c]: where count c goes
+    for (uint64_t c : count) ++start[size_t(most - c) + 1];
+    for (size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
+    for (uint32_t i = 0; i < nodes; ++i) order[start[size_t(most - count[i])]++] = i;
   }
-  // The same order by counting: most referenced first, by index among equal counts.
-  std::vector<uint32_t> start(size_t(most) + 2, 0);  // start[most - c]: where count c goes
-  for (uint64_t c : count) ++start[size_t(most - c) + 1];
-  for (size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
-  for (uint32_t i = 0; i < nodes; ++i) order[start[size_t(most - count[i])]++] = i;
+  if (layout != compact::kLayoutFollows) return order;
+  // The run referenced once, in its parents' canonical order, then octant.
+  size_t once = 0;
+  while (once < order.size() && count[order[once]] > 1) ++once;
+  const uint64_t parents = above.nodeCount();
+  for (uint64_t p = 0; p < parents; ++p) {
+    const uint64_t node = aboveByRank.empty() ? p : aboveByRank[p];
+    for (uint64_t c = above.firstChild[node]; c < above.firstChild[node + 1]; ++c)
+      if (count[above.children[c].node] == 1) order[once++] = above.children[c].node;
+  }
   return order;
 }
 
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
                                          uint8_t rootTransform, std::span<const uint32_t> order,
-                                         std::span<const uint64_t> referenceOf,
-                                         const ByteSink& write) {
+                                         std::span<const uint64_t> placeOf, const ByteSink& write,
+                                         int layout) {
   const int tbits = transformBits(group);
-  auto valueOf = [&](const SymChild& c) { return referenceOf[c.node] << tbits | c.transform; };
   // The nodes are visited in stored order and their children's references
   // looked up at random: the loops ask for what they read a few steps ahead
   // (clamped, not branched on: GCC drops a prefetch under a condition).
   constexpr size_t kAhead = 16;
   std::array<uint64_t, 65> needing{};
-  const size_t children = level.children.size();
-  for (size_t c = 0; c < children; ++c) {
-    __builtin_prefetch(&referenceOf[level.children[std::min(c + kAhead, children - 1)].node]);
-    ++needing[bitsFor(valueOf(level.children[c]))];
+  const uint64_t nodeCount = level.nodeCount();
+  for (uint64_t i = 0; i < nodeCount; ++i) {
+    const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
+    std::array<uint64_t, 8> places;
+    for (uint64_t s = 0; s < n; ++s) {
+      __builtin_prefetch(
+          &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
+      places[s] = placeOf[level.children[first + s].node];
+      if (!compactChildFollows(layout, places.data(), int(s)))
+        ++needing[bitsFor(compact::placePosition(places[s]) << tbits |
+                          level.children[first + s].transform)];
+    }
   }
-  const std::array<uint8_t, 3> widths = chooseWidths(needing);
+  const std::array<uint8_t, 3> widths = chooseWidths(needing, layout);
 
-  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform);
+  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform, layout);
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (size_t k = 0; k < order.size(); ++k) {
@@ -217,11 +276,17 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
     __builtin_prefetch(level.children.data() + level.firstChild[near]);
     __builtin_prefetch(level.children.data() + level.firstChild[near + 1] - 1);
     for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
-      __builtin_prefetch(&referenceOf[level.children[c].node]);
+      __builtin_prefetch(&placeOf[level.children[c].node]);
     const uint32_t i = order[k];
-    offsetOf[i] = written + bytes.size() - compact::kLevelPrefixBytes;
-    appendNode(bytes, widths, level.masks[i],
-               [&](int s) { return valueOf(level.children[level.firstChild[i] + s]); });
+    std::array<uint64_t, 8> places;
+    std::array<uint8_t, 8> transforms;
+    for (uint64_t c = level.firstChild[i], s = 0; c < level.firstChild[i + 1]; ++c, ++s) {
+      places[s] = placeOf[level.children[c].node];
+      transforms[s] = level.children[c].transform;
+    }
+    const uint64_t at = written + bytes.size();
+    appendNode(bytes, widths, group, level.masks[i], places.data(), transforms.data(), layout);
+    offsetOf[i] = compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at);
     if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
       write(bytes);
       written += bytes.size();
@@ -232,35 +297,41 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   return offsetOf;
 }
 
-CompactLevels encodeCompact(const SymDag& dag) {
+CompactLevels encodeCompact(const SymDag& dag, int layout) {
   const int levels = dag.levelCount();
-  const std::vector<std::vector<uint32_t>> order = storedOrder(dag);
+  const std::vector<std::vector<uint32_t>> order = storedOrder(dag, layout);
   CompactLevels out;
   out.depth = dag.depth;
   out.levels.resize(levels);
   out.nodes.resize(levels);
 
-  // referenceOf[i]: what a reference to canonical node i of the level below
-  // holds before the transform: its leaf index or its byte offset.
-  std::vector<uint64_t> referenceOf(dag.leaves.size());
+  // placeOf[i]: where canonical node i of the level below lies (compact::place).
+  std::vector<uint64_t> placeOf(dag.leaves.size());
   {
     std::vector<uint8_t>& bytes = out.levels.back();
     for (size_t k = 0; k < order.back().size(); ++k) {
-      referenceOf[order.back()[k]] = k;
+      placeOf[order.back()[k]] = compact::place(k, 1);
       putLittle(bytes, dag.leaves[order.back()[k]], 8);
     }
     out.nodes.back() = dag.leaves.size();
   }
   for (int l = levels - 2; l >= 0; --l) {
     std::vector<uint8_t>& bytes = out.levels[l];
-    referenceOf =
-        encodeCompactLevel(dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0),
-                           order[l], referenceOf, [&](std::span<const uint8_t> piece) {
-                             bytes.insert(bytes.end(), piece.begin(), piece.end());
-                           });
+    placeOf = encodeCompactLevel(
+        dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0), order[l], placeOf,
+        [&](std::span<const uint8_t> piece) { bytes.insert(bytes.end(), piece.begin(), piece.end()); },
+        layout);
     out.nodes[l] = dag.interior[l].nodeCount();
   }
   return out;
+}
+
+std::vector<CompactLevelView> compactLevelViews(
+    const std::vector<std::span<const uint8_t>>& levels) {
+  std::vector<CompactLevelView> views;
+  for (size_t l = 0; l + 1 < levels.size(); ++l)
+    views.emplace_back(levels[l], levels[l + 1], l + 2 == levels.size());
+  return views;
 }
 
 void CompactStructure::fail(int level, const std::string& fault) const {
@@ -269,16 +340,28 @@ void CompactStructure::fail(int level, const std::string& fault) const {
 
 void CompactStructure::checkPrefix(int level, std::span<const uint8_t> bytes) {
   if (bytes.size() < compact::kLevelPrefixBytes) fail(level, "shorter than its 8-byte prefix");
-  if (!(1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
-        bytes[2] <= compact::kMaxReferenceBits))
+  const int layout = bytes[compact::kLayoutByte];
+  if (layout != compact::kLayoutWidths && layout != compact::kLayoutFollows)
+    fail(level, "layout " + std::to_string(layout) + " is unknown (0 or 1)");
+  if (level == 0) layout_ = layout;
+  if (layout != layout_) fail(level, "layout differs from the root level's");
+  const bool widthsOk = layout == compact::kLayoutFollows
+                            ? 1 <= bytes[0] && bytes[0] < bytes[1] &&
+                                  bytes[1] <= compact::kMaxReferenceBits && bytes[2] == 0
+                            : 1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
+                                  bytes[2] <= compact::kMaxReferenceBits;
+  if (!widthsOk)
     fail(level, "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) +
-                    ", " + std::to_string(bytes[2]) + " are not increasing within 1..64 bits");
+                    ", " + std::to_string(bytes[2]) +
+                    (layout == compact::kLayoutFollows
+                         ? " are not two increasing within 1..64 bits and a 0 (layout 1)"
+                         : " are not increasing within 1..64 bits"));
   if (level == 0) group_ = bytes[3];
   if (group_ != int(SymmetryGroup::Reflections) && group_ != int(SymmetryGroup::Full))
     fail(level, "symmetry group of " + std::to_string(group_) + " transforms is unknown (8 or 48)");
   if (bytes[3] != group_) fail(level, "symmetry group differs from the root level's");
   if (level > 0 && bytes[4] != 0) fail(level, "a root transform below the root level");
-  for (int b = 5; b < 8; ++b)
+  for (int b = compact::kLayoutByte + 1; b < 8; ++b)
     if (bytes[b] != 0) fail(level, "prefix byte " + std::to_string(b) + " is not zero");
   // A walk composes it with the transforms below: out of the group it would index past them.
   if (level == 0 && bytes[4] >= group_)
@@ -293,7 +376,7 @@ void CompactStructure::checkLevel(int level, std::span<const uint8_t> bytes, uin
            std::to_string(bytes.size() / 8) + " leaves, the table says " + std::to_string(items));
     // References are held as u32 node indices, as in version 1.
     if (items > UINT32_MAX) fail(level, "more than 2^32-1 leaves");
-    if (level > 0) checkReferences(level, above, items);
+    if (level > 0) checkReferences(level, bytes, above, items);
     return;
   }
   const uint64_t transformMask = (uint64_t{1} << transformBits(SymmetryGroup(group_))) - 1;
@@ -318,26 +401,32 @@ void CompactStructure::checkLevel(int level, std::span<const uint8_t> bytes, uin
   if (nodes == 0) fail(level, "holds no node");
   if (level == 0 && nodes != 1) fail(level, "the root level must hold exactly one node");
   starts_ = std::move(starts);  // the references into this level must hit it
-  if (level > 0) checkReferences(level, above, 0);
+  if (level > 0) checkReferences(level, bytes, above, 0);
 }
 
-void CompactStructure::checkReferences(int level, std::span<const uint8_t> above,
-                                       uint64_t leaves) const {
+void CompactStructure::checkReferences(int level, std::span<const uint8_t> bytes,
+                                       std::span<const uint8_t> above, uint64_t leaves) const {
   const bool childIsLeaf = level + 2 == depth_;
   const int transformBitCount = transformBits(SymmetryGroup(group_));
+  const bool follows = layout_ == compact::kLayoutFollows;
   walkCompactNodes(
       above, [&](uint64_t, const char*) {}, [](uint64_t) {},
-      [&](uint64_t at, uint64_t value) {
+      [&](uint64_t at, uint64_t value, int octant, int code) {
         const uint64_t position = value >> transformBitCount;
-        if (childIsLeaf && position >= leaves)
-          fail(level - 1, "node at byte " + std::to_string(at) + ": leaf " +
-                              std::to_string(position) + " is out of range");
+        // A follows child's position is its sibling's end: named as such.
+        const std::string where = "node at byte " + std::to_string(at) + ": ";
+        const std::string what =
+            follows && code == 3
+                ? "octant " + std::to_string(octant) + " follows its sibling to " +
+                      (childIsLeaf ? "leaf " : "byte ") + std::to_string(position) + ", "
+                : std::string(childIsLeaf ? "leaf " : "reference ") + std::to_string(position) +
+                      " is ";
+        if (childIsLeaf && position >= leaves) fail(level - 1, where + what + "out of range");
         if (!childIsLeaf && (position >= uint64_t(starts_.size()) * 64 ||
                              !(starts_[position >> 6] >> (position & 63) & 1)))
-          fail(level - 1, "node at byte " + std::to_string(at) + ": reference " +
-                              std::to_string(position) +
-                              " is not the start of a node of the level below");
-      });
+          fail(level - 1, where + what + "not the start of a node of the level below");
+      },
+      bytes, childIsLeaf);
 }
 
 SymDag parseCompact(int depth, const std::vector<std::span<const uint8_t>>& levels,
@@ -379,29 +468,39 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
   const auto unchecked = [&](uint64_t, const char*) {
     throw Error(ErrorKind::Internal, name + ": compact levels decoded before they were checked");
   };
+  const int layout = levels[0][compact::kLayoutByte];
+  const bool follows = layout == compact::kLayoutFollows;
   std::vector<std::vector<ParsedNode>> parsed(count - 1);
-  std::vector<uint64_t> startsBelow;  // byte offsets of the level below's nodes, ascending
+  std::vector<std::vector<uint64_t>> starts(count - 1);  // each level's node offsets, ascending
   for (int l = count - 2; l >= 0; --l) {
     const CompactLevelView view(levels[l]);
-    std::vector<uint64_t> starts;
+    const std::vector<uint64_t>& startsBelow = l + 2 == count ? starts[0] : starts[l + 1];
     int slot = 0;
+    uint64_t node = 0, previous = 0;  // the node's offset; its last child's stored index
     walkCompactNodes(
         levels[l], unchecked,
         [&](uint64_t at) {
-          starts.push_back(at);
+          starts[l].push_back(at);
           parsed[l].push_back({uint8_t(CompactLevelView::childMask(view.header(at))), {}});
+          node = at;
           slot = 0;
         },
-        [&](uint64_t, uint64_t value) {
+        [&](uint64_t, uint64_t value, int octant, int code) {
           const uint64_t reference = value >> tbits;
           const uint64_t child =
               l + 2 == count
                   ? reference
                   : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), reference) -
                              startsBelow.begin());
+          // The writer's rule: code 3 exactly where the child follows its sibling's.
+          if (follows && code != 3 && slot > 0 && child == previous + 1)
+            fail(name, l, count,
+                 "node at byte " + std::to_string(node) + ": octant " + std::to_string(octant) +
+                     " has a reference where it follows its sibling (code 3 is canonical)");
+          previous = child;
           parsed[l].back().kids[size_t(slot++)] = {uint32_t(child), uint8_t(value & transformMask)};
-        });
-    startsBelow = std::move(starts);
+        },
+        levels[l + 1], l + 2 == count);
   }
 
   // Canonical order, bottom-up: sort each level by content, children renamed.
@@ -435,10 +534,13 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
                      [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
     SymLevel& level = dag.interior[l];
     level.firstChild.push_back(0);
+    const size_t belowCount = canonicalOf.size();
     canonicalOf.assign(keys.size(), 0);
+    for (size_t k = 0; k < byKey.size(); ++k) canonicalOf[byKey[k]] = uint32_t(k);
+    if (follows) checkOnceOrder(name, l, count, parsed[l], canonicalOf, belowCount,
+                                l + 2 == count ? std::vector<uint64_t>() : starts[l + 1]);
     for (size_t k = 0; k < byKey.size(); ++k) {
       const auto& key = keys[byKey[k]];
-      canonicalOf[byKey[k]] = uint32_t(k);
       level.masks.push_back(uint8_t(key[0]));
       for (int s = 0, n = std::popcount(key[0]); s < n; ++s)
         level.children.push_back({uint32_t(key[1 + s] >> 8), uint8_t(key[1 + s] & 0xff)});
@@ -450,7 +552,7 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
 
   // What is left is the layout: the order of the nodes, the widths and the
   // codes. It is canonical exactly when the writer gives the same bytes.
-  const CompactLevels again = encodeCompact(dag);
+  const CompactLevels again = encodeCompact(dag, layout);
   for (int l = 0; l < count; ++l) {
     const std::span<const uint8_t> bytes = levels[l];
     const std::vector<uint8_t>& expected = again.levels[l];
@@ -469,21 +571,16 @@ bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int dep
                     uint32_t y, uint32_t z) {
   const int count = depth - 1;
   const int tbits = transformBits(SymmetryGroup(levels[0][3]));
+  const std::vector<CompactLevelView> views = compactLevelViews(levels);
   int world = levels[0][4];  // the voxels are world(stored node)
   uint64_t at = 0;           // the node's byte offset in its level, or the leaf's index
   for (int l = 0; l + 1 < count; ++l) {
-    const uint8_t* base = levels[l].data() + compact::kLevelPrefixBytes;
     const int b = depth - 1 - l;
     const int octant = int(x >> b & 1) | int(y >> b & 1) << 1 | int(z >> b & 1) << 2;
     const int stored = transformOctant(inverseTransform(world), octant);
-    const uint32_t header = uint32_t(getLittle(base + at, 2));
-    const int code = int(header >> (2 * stored) & 3);
-    if (code == 0) return false;
-    uint64_t bit = 8 * at + 16;
-    for (int o = 0; o < stored; ++o)
-      if (const int c = int(header >> (2 * o) & 3)) bit += levels[l][c - 1];
-    const uint64_t value =
-        getBits(base, levels[l].size() - compact::kLevelPrefixBytes, bit, levels[l][code - 1]);
+    const uint32_t header = views[size_t(l)].header(at);
+    if ((header >> (2 * stored) & 3) == 0) return false;
+    const uint64_t value = views[size_t(l)].reference(at, header, stored);
     world = composeTransforms(world, int(value & ((uint64_t{1} << tbits) - 1)));
     at = value >> tbits;
   }
@@ -501,13 +598,13 @@ std::shared_ptr<const Dag> expandReducedDag(const SymDag& dag, const std::string
 
 uint64_t writeCompactSvdag(const std::string& path, const DagView& dag, SymmetryGroup group,
                            const WorldTransform& transform, const std::string& metadataJson,
-                           WriteOptions write) {
+                           WriteOptions write, int layout) {
   if (dag.interior.empty() || dag.interior[0].empty())
     throw Error(ErrorKind::Usage, path + ": refusing to write an empty DAG (no voxels)");
   if (const std::string fault = findMinimalityFault(dag); !fault.empty())
     throw Error(ErrorKind::Internal,
                 path + ": refusing to write a DAG that is not minimal: " + fault);
-  const CompactLevels compact = encodeCompact(symmetricDagOf(dag, group));
+  const CompactLevels compact = encodeCompact(symmetricDagOf(dag, group), layout);
   std::vector<LevelSource> levels;
   for (size_t l = 0; l < compact.levels.size(); ++l)
     levels.push_back({compact.levels[l], {}, compact.nodes[l]});

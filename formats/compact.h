@@ -20,8 +20,20 @@
 namespace svodag {
 
 namespace compact {
-inline constexpr uint64_t kLevelPrefixBytes = 8;  // widths, group, root transform, zeros
+inline constexpr uint64_t kLevelPrefixBytes = 8;  // widths, group, root transform, layout, zeros
 inline constexpr int kMaxReferenceBits = 64;
+inline constexpr int kLayoutByte = 5;  // of the prefix
+// Layout 0: three widths (files written before layout 1). Layout 1: two
+// widths and code 3 "follows" (docs/format.md, section 14), what the writer writes.
+inline constexpr int kLayoutWidths = 0, kLayoutFollows = 1, kLayout = kLayoutFollows;
+// A node's place as the encoder hands it to the level above: its position
+// (leaf index or byte offset) and, from bit 56, its size (1 for a leaf, its
+// bytes for an interior node): a child follows its sibling when its position
+// is the sibling's position plus that size.
+inline constexpr int kSizeShift = 56;
+inline uint64_t place(uint64_t position, uint64_t size) { return position | size << kSizeShift; }
+inline uint64_t placePosition(uint64_t place) { return place & ((uint64_t{1} << kSizeShift) - 1); }
+inline uint64_t placeEnd(uint64_t place) { return placePosition(place) + (place >> kSizeShift); }
 }  // namespace compact
 
 // The levels as bytes, root first; the last is the leaf level.
@@ -36,25 +48,44 @@ struct CompactLevels {
 // node is named by its byte offset after the prefix. Reads past the end of
 // the bytes give zero bits (a mapped file rewritten under the reader must
 // give a wrong picture, never a fault); the bytes are validated first.
+// `below` is the level below (its section: interior with its prefix, or
+// the leaves), which a layout-1 level's "follows" children are found in;
+// without it their positions are 0.
 class CompactLevelView {
  public:
   CompactLevelView() = default;
-  explicit CompactLevelView(std::span<const uint8_t> level)
+  explicit CompactLevelView(std::span<const uint8_t> level, std::span<const uint8_t> below = {},
+                            bool belowIsLeaves = false)
       : base_(level.data() + compact::kLevelPrefixBytes),
         size_(level.size() - compact::kLevelPrefixBytes),
         group_(level[3]),
-        rootTransform_(level[4]) {
-    const std::array<uint8_t, 4> width = {0, level[0], level[1], level[2]};
-    for (int b = 0; b < 256; ++b)
-      for (int o = 0; o < 4; ++o) widthsOf_[b] = uint16_t(widthsOf_[b] + width[b >> (2 * o) & 3]);
+        rootTransform_(level[4]),
+        follows_(level[compact::kLayoutByte] == compact::kLayoutFollows),
+        transformBits_(level[3] == 8 ? 3 : 6) {
+    const std::array<uint8_t, 4> width = {0, level[0], level[1],
+                                          follows_ ? uint8_t(transformBits_) : level[2]};
+    fillWidths(width, widthsOf_);
     for (int code = 1; code < 4; ++code) {
       width_[code] = width[code];
       valueMask_[code] = width[code] == 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
+    }
+    if (!follows_) return;
+    belowLeaves_ = belowIsLeaves;
+    if (belowIsLeaves) {
+      belowSize_ = below.size() / 8;
+    } else if (below.size() >= compact::kLevelPrefixBytes) {
+      belowBase_ = below.data() + compact::kLevelPrefixBytes;
+      belowSize_ = below.size() - compact::kLevelPrefixBytes;
+      const bool belowFollows = below[compact::kLayoutByte] == compact::kLayoutFollows;
+      fillWidths({0, below[0], below[1], belowFollows ? uint8_t(transformBits_) : below[2]},
+                 belowWidthsOf_);
     }
   }
   uint64_t size() const { return size_; }  // bytes of nodes
   int group() const { return group_; }
   int rootTransform() const { return rootTransform_; }
+  bool follows() const { return follows_; }  // layout 1
+  int width(int code) const { return width_[code]; }
 
   // The node's 16-bit header: two bits of code per octant.
   uint32_t header(uint64_t node) const {
@@ -65,8 +96,24 @@ class CompactLevelView {
   static uint32_t childMask(uint32_t header) {
     return kOctantsOfByte[header & 0xff] | uint32_t(kOctantsOfByte[header >> 8 & 0xff]) << 4;
   }
-  // Octant `octant`'s reference (position << B | transform), for a set octant.
+  // Octant `octant`'s reference (position << B | transform), for a set
+  // octant; a follows child's position found through its siblings.
   uint64_t reference(uint64_t node, uint32_t header, int octant) const {
+    const uint64_t value = stored(node, header, octant);
+    if (follows_ && (header >> (2 * octant) & 3) == 3) [[unlikely]]
+      return value | followsPosition(node, header, octant) << transformBits_;
+    return value;
+  }
+
+ private:
+  static void fillWidths(const std::array<uint8_t, 4>& width, std::array<uint16_t, 256>& out) {
+    for (int b = 0; b < 256; ++b) {
+      out[b] = 0;
+      for (int o = 0; o < 4; ++o) out[b] = uint16_t(out[b] + width[b >> (2 * o) & 3]);
+    }
+  }
+  // The bits octant `octant`'s code stores.
+  uint64_t stored(uint64_t node, uint32_t header, int octant) const {
     const uint32_t before = header & ((1u << (2 * octant)) - 1);
     const uint64_t bit = 8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8];
     const int code = int(header >> (2 * octant) & 3);
@@ -87,8 +134,26 @@ class CompactLevelView {
     }
     return value & valueMask_[code];
   }
-
- private:
+  // From the last octant before `octant` whose position is stored, the
+  // sizes of the children from there on: at most 7 headers of the level below.
+  uint64_t followsPosition(uint64_t node, uint32_t header, int octant) const {
+    int from = octant - 1;
+    while (from >= 0 && ((header >> (2 * from) & 3) == 0 || (header >> (2 * from) & 3) == 3))
+      --from;
+    if (from < 0) return 0;  // a first child that follows: refused by the validator
+    uint64_t position = stored(node, header, from) >> transformBits_;
+    for (int o = from; o < octant; ++o)
+      if (header >> (2 * o) & 3) position += belowBytes(position);
+    return position;
+  }
+  // The size of the node of the level below at `position` (a leaf: 1).
+  uint64_t belowBytes(uint64_t position) const {
+    if (belowLeaves_) return 1;
+    const uint32_t h = position + 2 <= belowSize_ ? uint32_t(belowBase_[position]) |
+                                                        uint32_t(belowBase_[position + 1]) << 8
+                                                  : 0;
+    return (16 + uint64_t(belowWidthsOf_[h & 0xff]) + belowWidthsOf_[h >> 8] + 7) / 8;
+  }
   // The 4 octants of a header byte that hold a child.
   static constexpr std::array<uint8_t, 256> kOctantsOfByte = [] {
     std::array<uint8_t, 256> table{};
@@ -99,40 +164,63 @@ class CompactLevelView {
   const uint8_t* base_ = nullptr;
   uint64_t size_ = 0;
   int group_ = 0, rootTransform_ = 0;
+  bool follows_ = false;
+  int transformBits_ = 6;
   std::array<uint16_t, 256> widthsOf_{};  // bits of the references of a header byte's 4 codes
   std::array<uint8_t, 4> width_{};
   std::array<uint64_t, 4> valueMask_{};
+  // The level below, for follows children.
+  const uint8_t* belowBase_ = nullptr;
+  uint64_t belowSize_ = 0;  // bytes of nodes, or leaves
+  bool belowLeaves_ = false;
+  std::array<uint16_t, 256> belowWidthsOf_{};
 };
 
-// Deterministic: the same SymDag gives the same bytes.
-CompactLevels encodeCompact(const SymDag& dag);
+// Views of every interior level of `levels` (root first, leaves last), each
+// with the level below.
+std::vector<CompactLevelView> compactLevelViews(const std::vector<std::span<const uint8_t>>& levels);
+
+// Deterministic: the same SymDag gives the same bytes. `layout`: the
+// writer's (1), or 0 for the bytes of files written before layout 1.
+CompactLevels encodeCompact(const SymDag& dag, int layout = compact::kLayout);
 
 // encodeCompact one level at a time (the out-of-core build, bottom up, one
 // level behind the reduction). The stored order of a level below the root:
 // its `nodes` by the number of references `above` makes to each, most
-// first, ties by canonical index.
-std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above);
+// first, ties by canonical index; in layout 1 the run referenced once by
+// the parent's canonical index, then octant (`aboveByRank`: canonical index
+// of above -> its node in `above`; empty: above is in canonical order).
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above,
+                                         int layout = compact::kLayout,
+                                         std::span<const uint32_t> aboveByRank = {});
 // An interior level's bytes, prefix first, its nodes in `order`, handed to
-// `write` in pieces of about a MiB; `referenceOf[i]`: what a reference to
-// canonical node i of the level below holds (its leaf index or byte offset).
-// Returns each node's byte offset after the prefix, by canonical index.
+// `write` in pieces of about a MiB; `placeOf[i]`: the place (compact::place)
+// of canonical node i of the level below. Returns each node's place, by
+// canonical index.
 using ByteSink = std::function<void(std::span<const uint8_t>)>;
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
                                          uint8_t rootTransform, std::span<const uint32_t> order,
-                                         std::span<const uint64_t> referenceOf,
-                                         const ByteSink& write);
+                                         std::span<const uint64_t> placeOf, const ByteSink& write,
+                                         int layout = compact::kLayout);
 
 // encodeCompactLevel in pieces, for a level encoded from records on disk
 // (the stage's spilling path, pipeline/compact_stage.h): the bits a
-// reference value (reference << B | transform) needs; the three widths from
-// how many values need 1..64 bits; the level's prefix; one node appended,
-// `values` its children's in octant order.
+// reference value (reference << B | transform) needs; the widths from how
+// many values that do not follow need 1..64 bits; the level's prefix; one
+// node appended, `places` its children's in octant order (compact::place).
 int compactReferenceBits(uint64_t value);
-std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing);
+// Whether child s of a node (its children's places in octant order) follows child s - 1.
+inline bool compactChildFollows(int layout, const uint64_t* places, int s) {
+  return layout == compact::kLayoutFollows && s > 0 &&
+         compact::placePosition(places[s]) == compact::placeEnd(places[s - 1]);
+}
+std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing,
+                                              int layout = compact::kLayout);
 std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
-                                        uint8_t rootTransform);
+                                        uint8_t rootTransform, int layout = compact::kLayout);
 void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
-                       uint8_t mask, const uint64_t* values);
+                       SymmetryGroup group, uint8_t mask, const uint64_t* places,
+                       const uint8_t* transforms, int layout = compact::kLayout);
 
 // The one owner of the compact levels' structure (section 14), checked
 // root first, one level at a time, as SvdagPrefix reads a file's prefix:
@@ -154,10 +242,11 @@ class CompactStructure {
 
  private:
   [[noreturn]] void fail(int level, const std::string& fault) const;
-  void checkReferences(int level, std::span<const uint8_t> above, uint64_t leaves) const;
+  void checkReferences(int level, std::span<const uint8_t> bytes, std::span<const uint8_t> above,
+                       uint64_t leaves) const;
   int depth_ = 0;
   std::string name_;
-  int group_ = 0;
+  int group_ = 0, layout_ = 0;
   // Bit i set when byte i of the last interior level checked starts a node.
   std::vector<uint64_t> starts_;
 };
@@ -190,9 +279,10 @@ std::shared_ptr<const Dag> expandReducedDag(const SymDag& dag, const std::string
 // Writes `dag` (canonical, not empty) as a version-2 .svdag of compact levels
 // under `group`, atomically; the metadata as writeSvdag takes it. Returns the
 // header checksum.
+// `layout`: the writer's, or 0 for the bytes of files written before layout 1 (tests).
 uint64_t writeCompactSvdag(const std::string& path, const DagView& dag, SymmetryGroup group,
                            const WorldTransform& transform, const std::string& metadataJson,
-                           WriteOptions write = {});
+                           WriteOptions write = {}, int layout = compact::kLayout);
 
 // `svodag stats` rows: "compact_reflections" / "compact DAG, 8 reflections",
 // "compact_full" / "compact DAG, 48 transforms".

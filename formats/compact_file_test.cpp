@@ -59,15 +59,18 @@ struct Reference {
   uint64_t node = 0, bit = 0;
   int width = 0;  // 0: none
 };
+// The first stored position (code 1 or 2; layout 0: 3 too) of at least minWidth bits.
 Reference firstReference(const std::vector<uint8_t>& level, int minWidth) {
-  const uint8_t* widths = level.data();
+  const bool follows = level[compact::kLayoutByte] == compact::kLayoutFollows;
+  const int widths[3] = {level[0], level[1], follows ? (level[3] == 8 ? 3 : 6) : level[2]};
   for (uint64_t at = 0; 8 + at < level.size();) {
     const uint32_t header = uint32_t(level[8 + at]) | uint32_t(level[9 + at]) << 8;
     uint64_t b = 8 * at + 16;
     for (int o = 0; o < 8; ++o)
       if (const int code = int(header >> (2 * o) & 3)) {
-        if (widths[code - 1] >= minWidth) return {at, b, widths[code - 1]};
-        b += widths[code - 1];
+        if (widths[code - 1] >= minWidth && !(follows && code == 3))
+          return {at, b, widths[code - 1]};
+        b += uint64_t(widths[code - 1]);
       }
     at = (b + 7) / 8;
   }
@@ -201,15 +204,26 @@ TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][1] = c.levels[1][0]; }),
             "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
                 std::to_string(good.levels[1][0]) + ", " + std::to_string(good.levels[1][2]) +
-                " are not increasing within 1..64 bits");
+                " are not two increasing within 1..64 bits and a 0 (layout 1)");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][2] = 30; }),
+            "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
+                std::to_string(good.levels[1][1]) +
+                ", 30 are not two increasing within 1..64 bits and a 0 (layout 1)");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 2; }),
+            "test.svdag: level 1: layout 2 is unknown (0 or 1)");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][5] = 0; }),
+            "test.svdag: level 2: layout differs from the root level's");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][8] |= 3; }),  // node 0's octant 0: 3
+            "test.svdag: level 1: node at byte 0: its first child follows (code 3), but follows "
+            "no sibling");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][3] = 7; }),
             "test.svdag: level 0: symmetry group of 7 transforms is unknown (8 or 48)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][3] = 48; }),
             "test.svdag: level 2: symmetry group differs from the root level's");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][4] = 1; }),
             "test.svdag: level 1: a root transform below the root level");
-  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 1; }),
-            "test.svdag: level 1: prefix byte 5 is not zero");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][6] = 1; }),
+            "test.svdag: level 1: prefix byte 6 is not zero");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][4] = 8; }),
             "test.svdag: compact DAG: not canonical: root transform 8 is not in the group");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][8] = 0, c.levels[1][9] = 0; }),
@@ -227,11 +241,15 @@ TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
   EXPECT_EQ(with([](CompactLevels& c) { c.nodes.back() += 1; }),
             "test.svdag: leaf level 4: " + std::to_string(leaves) + " leaves, the table says " +
                 std::to_string(leaves + 1));
-  EXPECT_NE(with([](CompactLevels& c) {
-              c.levels.back().resize(c.levels.back().size() - 8);
-              c.nodes.back() -= 1;
-            }).find(": leaf " + std::to_string(leaves - 1) + " is out of range"),
-            std::string::npos);
+  {
+    // Stored or followed to (layout 1), the reference to the removed last leaf is the fault.
+    const std::string cut = with([](CompactLevels& c) {
+      c.levels.back().resize(c.levels.back().size() - 8);
+      c.nodes.back() -= 1;
+    });
+    EXPECT_NE(cut.find("leaf " + std::to_string(leaves - 1)), std::string::npos) << cut;
+    EXPECT_NE(cut.find("out of range"), std::string::npos) << cut;
+  }
   {
     // Under the 48 transforms a reference's 6 transform bits can name 48..63.
     const CompactLevels full = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));

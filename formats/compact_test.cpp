@@ -24,16 +24,20 @@ std::vector<std::span<const uint8_t>> spansOf(const CompactLevels& c) {
 }
 
 // plain -> reduced -> bytes -> parsed -> plain, each step checked.
+// Both layouts: the writer's (1) and that of files written before it (0).
 void expectRoundTrip(const Dag& dag, SymmetryGroup g, const std::string& what) {
   const SymDag sym = symmetricDagOf(dag.view(), g);
-  const CompactLevels bytes = encodeCompact(sym);
-  EXPECT_EQ(encodeCompact(sym).levels, bytes.levels) << what << ": deterministic";
-  const SymDag parsed = parseCompact(dag.depth, spansOf(bytes), bytes.nodes, what);
-  EXPECT_EQ(parsed, sym) << what;
-  EXPECT_EQ(plainDagOf(parsed), dag) << what;
-  const std::vector<uint8_t> buffer = compactBuffer(bytes);
-  EXPECT_EQ(buffer.size(), 8 + 16 * bytes.levels.size() + bytes.bytes());
-  EXPECT_EQ(parseCompactBuffer(buffer, what), sym) << what;
+  for (int layout : {compact::kLayoutWidths, compact::kLayoutFollows}) {
+    const CompactLevels bytes = encodeCompact(sym, layout);
+    EXPECT_EQ(encodeCompact(sym, layout).levels, bytes.levels) << what << ": deterministic";
+    EXPECT_EQ(bytes.levels[0][compact::kLayoutByte], layout);
+    const SymDag parsed = parseCompact(dag.depth, spansOf(bytes), bytes.nodes, what);
+    EXPECT_EQ(parsed, sym) << what;
+    EXPECT_EQ(plainDagOf(parsed), dag) << what;
+    const std::vector<uint8_t> buffer = compactBuffer(bytes);
+    EXPECT_EQ(buffer.size(), 8 + 16 * bytes.levels.size() + bytes.bytes());
+    EXPECT_EQ(parseCompactBuffer(buffer, what), sym) << what << " layout " << layout;
+  }
 }
 
 std::string faultOf(std::vector<uint8_t> buffer) {
@@ -194,14 +198,108 @@ TEST(Compact, ReferencesUseTheShortestWidth) {
   // the level above are the shortest code.
   const SymDag sym = symmetricDagOf(
       reduceToDag(buildSvo(testing::randomSurfaceVoxels(9, 2))).view(), SymmetryGroup::Full);
-  const CompactLevels c = encodeCompact(sym);
+  const CompactLevels c = encodeCompact(sym), old = encodeCompact(sym, compact::kLayoutWidths);
   for (size_t l = 0; l + 1 < c.levels.size(); ++l) {
     const auto& bytes = c.levels[l];
     EXPECT_LT(bytes[0], bytes[1]);
-    EXPECT_LT(bytes[1], bytes[2]);
+    EXPECT_EQ(bytes[2], 0);  // layout 1: two widths, code 3 follows
     EXPECT_EQ(bytes[3], 48);
+    EXPECT_EQ(bytes[5], compact::kLayoutFollows);
+    EXPECT_LT(old.levels[l][0], old.levels[l][1]);
+    EXPECT_LT(old.levels[l][1], old.levels[l][2]);
+    EXPECT_EQ(old.levels[l][5], compact::kLayoutWidths);
   }
   EXPECT_EQ(c.levels[0][4], sym.rootTransform);
+  EXPECT_LT(c.bytes(), old.bytes());
+}
+
+// Layout 1 (docs/format.md, section 14): the once-referenced run of each
+// level in its parents' order, and code 3 on exactly the children that are
+// the node after their previous sibling's, never on a first child.
+TEST(Compact, FollowsStandsExactlyWhereTheChildIsTheNextNode) {
+  for (SymmetryGroup g : kGroups)
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      const SymDag sym = symmetricDagOf(
+          reduceToDag(buildSvo(testing::randomSurfaceVoxels(7, seed))).view(), g);
+      const CompactLevels c = encodeCompact(sym);
+      const auto levels = spansOf(c);
+      const std::vector<CompactLevelView> views = compactLevelViews(levels);
+      const int tbits = transformBits(g);
+      uint64_t follows = 0;
+      for (size_t l = 0; l < views.size(); ++l) {
+        const bool leaves = l + 2 == levels.size();
+        std::vector<uint64_t> startsBelow;  // the level below's node offsets
+        if (!leaves)
+          for (uint64_t at = 0; at < views[l + 1].size();) {
+            startsBelow.push_back(at);
+            const uint32_t h = views[l + 1].header(at);
+            uint64_t bits = 16;
+            for (int o = 0; o < 8; ++o) bits += uint64_t(views[l + 1].width(int(h >> (2 * o) & 3)));
+            at += (bits + 7) / 8;
+          }
+        const auto indexOf = [&](uint64_t position) {
+          return leaves ? position
+                        : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(),
+                                                    position) -
+                                   startsBelow.begin());
+        };
+        for (uint64_t at = 0; at < views[l].size();) {
+          const uint32_t h = views[l].header(at);
+          uint64_t bits = 16, previous = 0;
+          bool first = true;
+          for (int o = 0; o < 8; ++o) {
+            const int code = int(h >> (2 * o) & 3);
+            if (code == 0) continue;
+            const uint64_t child = indexOf(views[l].reference(at, h, o) >> tbits);
+            EXPECT_EQ(code == 3, !first && child == previous + 1) << "level " << l << " node " << at;
+            follows += code == 3;
+            previous = child, first = false;
+            bits += uint64_t(views[l].width(code));
+          }
+          at += (bits + 7) / 8;
+        }
+      }
+      EXPECT_GT(follows, 0u);
+      // The same voxels in place in both layouts.
+      const CompactLevels old = encodeCompact(sym, compact::kLayoutWidths);
+      for (uint32_t x = 0; x < 128; x += 3)
+        for (uint32_t y = 0; y < 128; y += 5)
+          for (uint32_t z = 0; z < 128; z += 7)
+            ASSERT_EQ(compactVoxelAt(levels, 7, x, y, z), compactVoxelAt(spansOf(old), 7, x, y, z));
+    }
+}
+
+// A stored reference where the child follows its sibling is refused, named:
+// the writer would have given it code 3.
+TEST(Compact, AStoredReferenceWhereTheChildFollowsIsNotCanonical) {
+  const SymDag sym = symmetricDagOf(
+      reduceToDag(buildSvo(testing::randomSurfaceVoxels(6, 2))).view(), SymmetryGroup::Full);
+  CompactLevels bad = encodeCompact(sym);
+  // encodeCompact's levels again, each leaf's place given size 0: no leaf follows another.
+  const int count = sym.levelCount(), above = count - 2;
+  std::vector<uint64_t> placeOf(sym.leaves.size());
+  const std::vector<uint32_t> leafOrder =
+      compactStoredOrder(sym.leaves.size(), sym.interior[size_t(above)]);
+  for (size_t k = 0; k < leafOrder.size(); ++k) placeOf[leafOrder[k]] = compact::place(k, 0);
+  for (int l = above; l >= 0; --l) {
+    const SymLevel& level = sym.interior[size_t(l)];
+    const std::vector<uint32_t> order =
+        l == 0 ? std::vector<uint32_t>{0}
+               : compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1]);
+    std::vector<uint8_t>& bytes = bad.levels[size_t(l)];
+    bytes.clear();
+    placeOf = encodeCompactLevel(level, sym.group, uint8_t(l == 0 ? sym.rootTransform : 0), order,
+                                 placeOf, [&](std::span<const uint8_t> piece) {
+                                   bytes.insert(bytes.end(), piece.begin(), piece.end());
+                                 });
+  }
+  const std::string fault = faultOf(compactBuffer(bad));
+  EXPECT_NE(fault.find("x.bin: level " + std::to_string(above) + ": node at byte "),
+            std::string::npos)
+      << fault;
+  EXPECT_NE(fault.find("has a reference where it follows its sibling (code 3 is canonical)"),
+            std::string::npos)
+      << fault;
 }
 
 }  // namespace svodag

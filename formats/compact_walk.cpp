@@ -62,7 +62,8 @@ TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t
                   : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), position) -
                              startsBelow.begin());
           below[child] += paths[size_t(node)];
-        });
+        },
+        levels[size_t(l) + 1], childIsLeaf);
     counts.svoNodesPerLevel.push_back(levelNodes);
     paths = std::move(below);
   }
@@ -79,8 +80,7 @@ VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>
   static const Tables tables;
   VoxelSet set;
   set.depth = depth;
-  std::vector<CompactLevelView> views;
-  for (size_t l = 0; l + 1 < levels.size(); ++l) views.emplace_back(levels[l]);
+  const std::vector<CompactLevelView> views = compactLevelViews(levels);
   const int tbits = transformBits(SymmetryGroup(views[0].group()));
   const uint64_t transformMask = (uint64_t{1} << tbits) - 1;
   const std::span<const uint8_t> leaves = levels.back();

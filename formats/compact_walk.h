@@ -4,6 +4,8 @@
 // checks them with, and what the commands that need every voxel but not the
 // plain DAG take from them (export --vdb): the tree's counts and the voxels.
 #include <array>
+#include <bit>
+#include <type_traits>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -16,27 +18,34 @@ namespace svodag {
 
 // The nodes of a compact interior level (with its 8-byte prefix) in stored
 // order: node(at) for each node's byte offset after the prefix, then
-// reference(at, value) for each of its references in octant order; a node
-// cut short or empty is fault(at, " is cut short" / " is empty"), which
-// must throw.
+// reference(at, value) (or reference(at, value, octant, code)) for each of
+// its references in octant order; a node cut short, empty or whose first
+// child follows is fault(at, " is cut short" / " is empty" / ...), which
+// must throw. `below`: the level below, for the positions of layout-1
+// follows children (without it they are 0).
 template <class Fault, class Node, class Reference>
 void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node,
-                      Reference&& reference) {
-  const CompactLevelView view(level);
-  const std::array<uint64_t, 4> width = {0, level[0], level[1], level[2]};
+                      Reference&& reference, std::span<const uint8_t> below = {},
+                      bool belowIsLeaves = false) {
+  const CompactLevelView view(level, below, belowIsLeaves);
   const uint64_t end = view.size();
   for (uint64_t at = 0; at < end;) {
     if (end - at < 2) fault(at, " is cut short");
     const uint32_t header = view.header(at);
     if (header == 0) fault(at, " is empty");
+    if (view.follows() && (header >> (std::countr_zero(header) & ~1) & 3) == 3)
+      fault(at, ": its first child follows (code 3), but follows no sibling");
     node(at);
     uint64_t bit = 8 * at + 16;  // the bit after the header
     for (int o = 0; o < 8; ++o) {
       const int code = int(header >> (2 * o) & 3);
       if (code == 0) continue;
-      if (8 * end - bit < width[code]) fault(at, " is cut short");
-      reference(at, view.reference(at, header, o));
-      bit += width[code];
+      if (8 * end - bit < uint64_t(view.width(code))) fault(at, " is cut short");
+      if constexpr (std::is_invocable_v<Reference, uint64_t, uint64_t, int, int>)
+        reference(at, view.reference(at, header, o), o, code);
+      else
+        reference(at, view.reference(at, header, o));
+      bit += uint64_t(view.width(code));
     }
     at = (bit + 7) / 8;
   }

@@ -432,14 +432,16 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   return out;
 }
 
-// A reduced level's bytes, prefix first: `referenceOf` by canonical index
-// of the level below in, the same of this level out.
-std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const SymLevel& above,
+// A reduced level's bytes, prefix first: `referenceOf` (places,
+// compact::place) by canonical index of the level below in, the same of
+// this level out.
+std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const FoldedLevel& above,
                                     SymmetryGroup group, uint8_t rootTransform,
                                     const std::vector<uint64_t>& referenceOf,
                                     CompactLevelFile& file) {
   // The level above names this level's nodes by canonical index.
-  std::vector<uint32_t> order = compactStoredOrder(folded.level.nodeCount(), above);
+  std::vector<uint32_t> order =
+      compactStoredOrder(folded.level.nodeCount(), above.level, compact::kLayout, above.byRank);
   for (uint32_t& i : order) i = folded.byRank[i];
   const std::vector<uint64_t> offsetOf =
       encodeCompactLevel(folded.level, group, rootTransform, order, referenceOf,
@@ -912,31 +914,46 @@ std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGrou
 
 struct CountRecord {
   uint64_t count;
+  uint64_t parent;  // its first reference: the parent's canonical index << 3 | slot
   uint32_t k;
 };
-struct MostReferenced {  // compactStoredOrder's: most references first, ties by canonical index
+// compactStoredOrder's: most references first, ties by canonical index; in
+// layout 1 the nodes referenced once by their parent's order.
+struct MostReferenced {
   bool operator()(const CountRecord& a, const CountRecord& b) const {
-    return a.count != b.count ? a.count > b.count : a.k < b.k;
+    if (a.count != b.count) return a.count > b.count;
+    if (compact::kLayout == compact::kLayoutFollows && a.count == 1) return a.parent < b.parent;
+    return a.k < b.k;
+  }
+};
+struct ChildOfParent {
+  uint32_t child;
+  uint64_t parent;  // canonical index << 3 | slot
+};
+struct ByChildThenParent {
+  bool operator()(const ChildOfParent& a, const ChildOfParent& b) const {
+    return a.child != b.child ? a.child < b.child : a.parent < b.parent;
   }
 };
 
 // The stored rank of each of the `nodes` nodes of the level below `above`, by canonical index.
 std::unique_ptr<SpilledValues> storedRanks(uint64_t nodes, const ClassFile& above,
                                            SpillSpace& space) {
-  SpillSorter<uint32_t, std::less<uint32_t>> children(space);
-  for (RunReader<SymNodeKey> r = above.reader(); !r.empty(); r.pop())
+  SpillSorter<ChildOfParent, ByChildThenParent> children(space);
+  uint64_t parent = 0;
+  for (RunReader<SymNodeKey> r = above.reader(); !r.empty(); r.pop(), ++parent)
     for (int c = 0, n = childCount(uint8_t(r.front()[0])); c < n; ++c)
-      children.push(uint32_t(r.front()[1 + c] >> 8));
+      children.push({uint32_t(r.front()[1 + c] >> 8), parent << 3 | uint64_t(c)});
   SpillSorter<CountRecord, MostReferenced> counts(space);
   uint32_t k = 0;
-  uint64_t count = 0;
-  for (uint32_t child; children.next(child);) {
-    if (child >= nodes)
+  uint64_t count = 0, first = 0;
+  for (ChildOfParent child; children.next(child);) {
+    if (child.child >= nodes)
       throw Error(ErrorKind::Internal, "compact stage: a child beyond the level below");
-    for (; k < child; ++k, count = 0) counts.push({count, k});
-    ++count;
+    for (; k < child.child; ++k, count = 0) counts.push({count, first, k});
+    if (count++ == 0) first = child.parent;
   }
-  for (; k < nodes; ++k, count = 0) counts.push({count, k});
+  for (; k < nodes; ++k, count = 0) counts.push({count, first, k});
   counts.finish();
   auto ranks = std::make_unique<SpilledValues>(space);
   uint64_t rank = 0;
@@ -963,7 +980,7 @@ std::unique_ptr<SpilledValues> writeSpilledLeaves(const RecordFile<uint64_t>& le
   for (IndexedValue r; ranks.next(r); mask.pop()) {
     if (mask.empty()) throw Error(ErrorKind::Internal, "compact stage: a spilled leaf lost");
     stored.push({r.value, mask.front()});
-    referenceOf->push(r);
+    referenceOf->push({compact::place(r.value, 1), r.k});
   }
   referenceOf->finish();
   std::vector<uint64_t> out;
@@ -989,12 +1006,13 @@ struct ByChild {
   }
 };
 struct SlotValue {
-  uint64_t value;  // reference << B | transform
+  uint64_t place;  // the child's, compact::place
   uint32_t node;
-  uint8_t slot;
+  uint8_t slot, transform;
 };
 struct StoredNode {
-  uint64_t values[8];
+  uint64_t places[8];
+  uint8_t transforms[8];
   uint64_t rank;
   uint32_t k;
   uint8_t mask;
@@ -1004,9 +1022,9 @@ struct ByStoredRank {
 };
 
 // An interior level's bytes (classes in canonical order, `ranks` their
-// stored order, `referenceBelow` what references to the level below hold),
-// as encodeCompactLevel writes them; returns each node's byte offset after
-// the prefix, by canonical index.
+// stored order, `referenceBelow` the places of the level below's nodes),
+// as encodeCompactLevel writes them; returns each node's place, by
+// canonical index.
 std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValues& ranks,
                                              SpilledValues& referenceBelow, SymmetryGroup group,
                                              uint8_t rootTransform, SpillSpace& space,
@@ -1027,13 +1045,10 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
       while (have && ref.k < u.child) have = referenceBelow.next(ref);
       if (!have || ref.k != u.child)
         throw Error(ErrorKind::Internal, "compact stage: a spilled child with no reference");
-      const uint64_t value = ref.value << tbits | u.transform;
-      ++needing[size_t(compactReferenceBits(value))];
-      values.push({value, u.node, u.slot});
+      values.push({ref.value, u.node, u.slot, u.transform});
     }
     values.finish();
   }
-  const std::array<uint8_t, 3> widths = compactReferenceWidths(needing);
   SpillSorter<StoredNode, ByStoredRank> stored(space);
   {
     RunReader<SymNodeKey> r = level.reader();
@@ -1049,18 +1064,24 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
       for (int c = 0, n = childCount(s.mask); c < n; ++c) {
         if (!values.next(v) || v.node != node || v.slot != c)
           throw Error(ErrorKind::Internal, "compact stage: a spilled value out of order");
-        s.values[c] = v.value;
+        s.places[c] = v.place;
+        s.transforms[c] = v.transform;
+        if (!compactChildFollows(compact::kLayout, s.places, c))
+          ++needing[size_t(compactReferenceBits(compact::placePosition(v.place) << tbits |
+                                                v.transform))];
       }
       stored.push(s);
     }
     if (!r.empty()) throw Error(ErrorKind::Internal, "compact stage: a spilled node with no rank");
   }
+  const std::array<uint8_t, 3> widths = compactReferenceWidths(needing);
   auto offsetOf = std::make_unique<SpilledValues>(space);
   std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform);
   uint64_t written = 0;  // bytes handed to the file, prefix included
   for (StoredNode s; stored.next(s);) {
-    offsetOf->push({written + bytes.size() - compact::kLevelPrefixBytes, s.k});
-    appendCompactNode(bytes, widths, s.mask, s.values);
+    const uint64_t at = written + bytes.size();
+    appendCompactNode(bytes, widths, group, s.mask, s.places, s.transforms);
+    offsetOf->push({compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at), s.k});
     if (bytes.size() >= (size_t{1} << 20)) {
       file.write(bytes);
       written += bytes.size();
@@ -1285,18 +1306,19 @@ int compactInMemory(const std::vector<LevelSource>& plain, const CompactStageOpt
     const int below = g + 1;
     CompactLevelFile file(options.levelPath(below));
     if (below + 1 == count) {
-      const std::vector<uint32_t> order = compactStoredOrder(leaves.size(), folded.level);
+      const std::vector<uint32_t> order =
+          compactStoredOrder(leaves.size(), folded.level, compact::kLayout, folded.byRank);
       referenceOf.assign(leaves.size(), 0);
       std::vector<uint64_t> stored(order.size());
       for (size_t k = 0; k < order.size(); ++k) {
-        referenceOf[order[k]] = k;
+        referenceOf[order[k]] = compact::place(k, 1);
         stored[k] = leaves[order[k]];
       }
       file.write({reinterpret_cast<const uint8_t*>(stored.data()), stored.size() * 8});
       out.levels[size_t(below)] = file.commit(leaves.size());
       freeVector(leaves);
     } else {
-      referenceOf = writeInterior(pending, folded.level, options.group, 0, referenceOf, file);
+      referenceOf = writeInterior(pending, folded, options.group, 0, referenceOf, file);
       out.levels[size_t(below)] = file.commit(pending.level.nodeCount());
     }
     pending = std::move(folded);

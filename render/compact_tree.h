@@ -150,7 +150,8 @@ class CompactTreeOf {
 
   // `levels`: the file's level sections, root first, leaves last (validated).
   CompactTreeOf(int depth, const std::vector<std::span<const uint8_t>>& levels) : depth_(depth) {
-    for (size_t l = 0; l + 1 < levels.size(); ++l) levels_[l] = CompactLevelView(levels[l]);
+    for (size_t l = 0; l + 1 < levels.size(); ++l)
+      levels_[l] = CompactLevelView(levels[l], levels[l + 1], l + 2 == levels.size());
     empty_ = levels.size() < 2;
     if (empty_) return;
     transformBits_ = transformBits(SymmetryGroup(levels_[0].group()));

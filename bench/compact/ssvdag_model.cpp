@@ -170,17 +170,16 @@ int main(int argc, char** argv) try {
     // Pass 1: the references into the level below, counted by child and by code.
     std::vector<uint32_t> counts(belowUnits[0].size());
     NodeStarts starts(level.size());
-    const std::array<int, 4> width = {0, level[0], level[1], level[2]};
+    const svodag::CompactLevelView view(level);
+    const std::array<int, 4> width = {0, view.width(1), view.width(2), view.width(3)};
     row.widths = {level[0], level[1], level[2]};
     svodag::walkCompactNodes(
         level, fault, [&](uint64_t at) { starts.add(at); },
-        [&](uint64_t, uint64_t value) {
+        [&](uint64_t, uint64_t value, int, int code) {
           counts[childOf(value)]++;
-          const int bits = svodag::compactReferenceBits(value);
-          int code = 1;
-          while (width[size_t(code)] < bits) ++code;
           row.references[size_t(code)]++;
-        });
+        },
+        levels[size_t(l) + 1], l + 1 == leafLevel);
     starts.rankAll();
     rows[size_t(l + 1)].referenceCounts = countBuckets(counts);
     const std::string where = name + ": level " + std::to_string(l + 1);
@@ -198,15 +197,11 @@ int main(int argc, char** argv) try {
           for (auto& u : units) u.push_back(1);
           onceSeen = false;
         },
-        [&](uint64_t, uint64_t value) {
+        [&](uint64_t, uint64_t value, int, int code) {
           const uint64_t child = childOf(value);
           if (counts[child] == 1) {
             row.toOnce++;
-            if (onceSeen) {
-              int code = 1;
-              while (width[size_t(code)] < svodag::compactReferenceBits(value)) ++code;
-              row.impliedBits += uint64_t(width[size_t(code)]);
-            }
+            if (onceSeen) row.impliedBits += uint64_t(width[size_t(code)]);
             onceSeen = true;
           }
           for (int tie = 0; tie < 2; ++tie) {
@@ -216,7 +211,8 @@ int main(int argc, char** argv) try {
                 uint8_t(units[size_t(tie)].back() + (a < kShortAddresses ? 1 : 2));
           }
           (address[1][child] < kShortAddresses ? row.short16 : row.long32)++;
-        });
+        },
+        levels[size_t(l) + 1], l + 1 == leafLevel);
     for (int tie = 0; tie < 2; ++tie) {
       uint64_t words = 0;
       for (uint8_t u : units[size_t(tie)]) words += u;

@@ -7,11 +7,14 @@
 // The plain levels are those of the plain file of the same voxels (its
 // nodes in another order), so the GPU holds what the plain file would.
 // Before any of it is used every byte is checked as parseCompact checks it
-// for bounds and references: each prefix (widths 1 <= w1 < w2 < w3 <= 64,
-// group 8 or 48 on every level, the root transform on level 0 alone, zero
-// bytes zero), each node (header not 0, no reference cut short, transforms
-// below the group size), each reference (an interior one at the start of a
-// node of the level below, a leaf one below the leaf count), one root node.
+// for bounds and references: each prefix (widths 1 <= w1 < w2 < w3 <= 64 in
+// layout 0, 1 <= w1 < w2 <= 64 and w3 = 0 in layout 1, group 8 or 48 and the
+// layout 0 or 1 on every level, the root transform on level 0 alone, zero
+// bytes zero), each node (header not 0, no reference cut short, no first
+// child that follows, transforms below the group size), each reference (an
+// interior one at the start of a node of the level below, a leaf one below
+// the leaf count; a layout-1 "follows" child, code 3, is the node after its
+// previous sibling's in the level below), one root node.
 // Not checked: the canonical order (the re-encoding), which neither bounds
 // nor the picture depend on.
 
@@ -146,6 +149,14 @@ export class CompactExpander {
     // The references of the level above, each into this level.
     for (let n = 0; n < a.count; ++n)
       for (let r = a.refStart[n]; r < a.refStart[n + 1]; ++r) {
+        if (a.follows[r]) {
+          // Its position is its sibling's plus that sibling's size: the next node below.
+          const child = a.child[r - 1] + 1;
+          if (child >= level.count)
+            throw new Error(`level ${l - 1} of the DAG: node at byte ${a.at[n]}: a child follows the last ${leaves ? 'leaf' : 'node'} of level ${l}`);
+          a.child[r] = child;
+          continue;
+        }
         const position = a.position[r];
         const child = leaves ? (position < level.count ? position : -1) : level.nodeAt(position);
         if (child < 0)
@@ -219,19 +230,24 @@ export class CompactExpander {
       throw new Error(`${where}: ${what}`);
     };
     if (bytes.length < 8) fault(`${bytes.length} bytes, shorter than its 8-byte prefix`);
-    const [w1, w2, w3, group, root] = bytes;
-    if (!(w1 >= 1 && w1 < w2 && w2 < w3 && w3 <= 64)) fault(`reference widths ${w1}, ${w2}, ${w3} are not increasing in 1 .. 64`);
+    const [w1, w2, w3, group, root, layout] = bytes;
+    if (layout > 1) fault(`layout ${layout} is unknown (0 or 1)`);
+    if (l === 0) this.layout = layout;
+    else if (layout !== this.layout) fault(`layout ${layout} where level 0 has ${this.layout}`);
+    const follows = layout === 1;
+    if (follows ? !(w1 >= 1 && w1 < w2 && w2 <= 64 && w3 === 0) : !(w1 >= 1 && w1 < w2 && w2 < w3 && w3 <= 64))
+      fault(`reference widths ${w1}, ${w2}, ${w3} are not ${follows ? 'two increasing in 1 .. 64 and a 0' : 'increasing in 1 .. 64'}`);
     if (group !== 8 && group !== 48) fault(`group of ${group} transforms, not 8 or 48`);
     if (l === 0) this.group = group;
     else if (group !== this.group) fault(`group of ${group} transforms where level 0 has ${this.group}`);
     if (l === 0 ? root >= group : root !== 0) fault(`root transform ${root} ${l === 0 ? 'is not in the group' : 'on a level below the root'}`);
-    if (bytes[5] | bytes[6] | bytes[7]) fault('prefix bytes 5 .. 7 are not zero');
-    const width = [0, w1, w2, w3];
+    if (bytes[6] | bytes[7]) fault('prefix bytes 6 .. 7 are not zero');
     const tbits = group === 48 ? 6 : 3;
+    const width = [0, w1, w2, follows ? tbits : w3];
     const body = bytes.subarray(8);
     const end = body.length;
     const at = new Column(Uint32Array), mask = new Column(Uint8Array), refStart = new Column(Uint32Array);
-    const position = new Column(Float64Array), transform = new Column(Uint8Array);
+    const position = new Column(Float64Array), transform = new Column(Uint8Array), followsOf = new Column(Uint8Array);
     refStart.push(0);
     // Each node is an instance (every node below the root is referred to)
     // of at least two plain words: past these the level cannot be built,
@@ -242,6 +258,8 @@ export class CompactExpander {
       if (end - offset < 2) fault(`node at byte ${offset} is cut short`);
       const header = body[offset] | (body[offset + 1] << 8);
       if (header === 0) fault(`node at byte ${offset} is empty`);
+      if (follows && ((header >> (31 - Math.clz32(header & -header) & ~1)) & 3) === 3)
+        fault(`node at byte ${offset}: its first child follows (code 3), but follows no sibling`);
       let bit = 8 * offset + 16, octants = 0;
       for (let o = 0; o < 8; ++o) {
         const code = (header >> (2 * o)) & 3;
@@ -255,6 +273,7 @@ export class CompactExpander {
         // Past 2^53 a position lies past any level: keep it as such.
         position.push(hi >= 2 ** 21 ? Infinity : (hi * 2 ** 32 + lo - t) / 2 ** tbits);
         transform.push(t);
+        followsOf.push(follows && code === 3 ? 1 : 0);
         octants |= 1 << o;
       }
       at.push(offset), mask.push(octants), refStart.push(position.length);
@@ -274,7 +293,7 @@ export class CompactExpander {
     };
     return {
       count: starts.length, at: starts, mask: mask.done(), refStart: refStart.done(),
-      position: position.done(), transform: transform.done(), child: new Int32Array(position.length),
+      position: position.done(), transform: transform.done(), follows: followsOf.done(), child: new Int32Array(position.length),
       nodeAt, rootTransform: root,
     };
   }

@@ -179,6 +179,41 @@ std::vector<uint64_t> itemCountsOf(const Bytes& b) {
 // --- checking ---------------------------------------------------------------
 
 // Empty when the reader accepts the file, otherwise its message.
+// A compact interior level's references (its section, prefix first): where each lies.
+struct CompactRef {
+  size_t node, bit;  // the node's byte offset after the prefix; the reference's bit in the section
+  int slot, code, width;
+  uint64_t value;  // the bits stored
+};
+std::vector<CompactRef> compactRefsOf(const Bytes& level) {
+  const int tbits = level[3] == 8 ? 3 : 6;
+  const int width[4] = {0, level[0], level[1], level[5] == 1 ? tbits : level[2]};
+  std::vector<CompactRef> out;
+  for (size_t at = 0; at + compact::kLevelPrefixBytes + 2 <= level.size();) {
+    const uint8_t* node = level.data() + compact::kLevelPrefixBytes + at;
+    const int header = node[0] | node[1] << 8;
+    size_t bit = 8 * (compact::kLevelPrefixBytes + at) + 16;
+    for (int o = 0, slot = 0; o < 8; ++o) {
+      const int code = header >> (2 * o) & 3;
+      if (code == 0) continue;
+      uint64_t value = 0;
+      for (int i = 0; i < width[code]; ++i)
+        value |= uint64_t(level[(bit + i) / 8] >> ((bit + i) % 8) & 1) << i;
+      out.push_back({at, bit, slot++, code, width[code], value});
+      bit += size_t(width[code]);
+    }
+    at = (bit + 7) / 8 - compact::kLevelPrefixBytes;
+  }
+  return out;
+}
+void putBits(Bytes& b, size_t at, size_t bit, int width, uint64_t value) {
+  for (int i = 0; i < width; ++i) {
+    uint8_t& byte = b[at + (bit + size_t(i)) / 8];
+    const int shift = int((bit + size_t(i)) % 8);
+    byte = uint8_t((byte & ~(1 << shift)) | int(value >> i & 1) << shift);
+  }
+}
+
 std::string parseMessage(const Bytes& b, const std::string& name) {
   std::vector<uint64_t> aligned((b.size() + 7) / 8);
   if (!b.empty()) std::memcpy(aligned.data(), b.data(), b.size());
@@ -270,6 +305,85 @@ int main(int argc, char** argv) {
     writeCompactSvdag(c48.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
                       SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}");
     add("valid-compact-48.svdag", readFile(c48.string()), "");
+    // Layout 0, the bytes of files written before layout 1: still read.
+    const std::filesystem::path c48old = dir / "valid-compact-48-layout0.svdag";
+    writeCompactSvdag(c48old.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
+                      SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}", {},
+                      compact::kLayoutWidths);
+    add("valid-compact-48-layout0.svdag", readFile(c48old.string()), "");
+
+    // Layout 1's faults (docs/format.md, section 14), in the 48 file: levels
+    // 0-5 in sections 0-5, the leaves in section 6.
+    const Bytes good = readFile(c48.string());
+    add("bad-compact-layout-2.svdag", editItem<uint8_t>(good, 1, 5, [](uint8_t& v) { v = 2; }),
+        "level 1: layout 2 is unknown (0 or 1)");
+    add("bad-compact-layout-mixed.svdag", editItem<uint8_t>(good, 2, 5, [](uint8_t& v) { v = 0; }),
+        "level 2: layout differs from the root level's");
+    {
+      Bytes b = good;
+      const size_t header = entryOf(b, 1).offset + compact::kLevelPrefixBytes;
+      const int h = b[header] | b[header + 1] << 8;
+      const int first = std::countr_zero(unsigned(h)) & ~1;
+      const int edited = h | 3 << first;
+      b[header] = uint8_t(edited), b[header + 1] = uint8_t(edited >> 8);
+      sealSection(b, 1);
+      add("bad-compact-follows-first-child.svdag", b,
+          "level 1: node at byte 0: its first child follows (code 3), but follows no sibling");
+    }
+    // A stored reference moved to the last node below: the child that follows it lies past it.
+    const auto levelBytes = [&](const Bytes& file, size_t section) {
+      const SectionEntry e = entryOf(file, section);
+      return Bytes(file.begin() + e.offset, file.begin() + e.offset + e.length);
+    };
+    bool found = false;
+    for (size_t section = 5; section >= 1 && !found; --section) {
+      const Bytes level = levelBytes(good, section);
+      const std::vector<CompactRef> refs = compactRefsOf(level);
+      const bool leaves = section == 5;
+      uint64_t last = entryOf(good, 6).itemCount - 1;
+      if (!leaves) last = compactRefsOf(levelBytes(good, section + 1)).back().node;
+      for (size_t r = 0; r + 1 < refs.size() && !found; ++r) {
+        if (refs[r].code == 3 || refs[r + 1].code != 3 || refs[r + 1].node != refs[r].node) continue;
+        const uint64_t value = last << 6 | (refs[r].value & 63);
+        if (refs[r].width < 64 && value >> refs[r].width) continue;
+        Bytes b = good;
+        putBits(b, entryOf(b, section).offset, refs[r].bit, refs[r].width, value);
+        sealSection(b, section);
+        const std::string message = parseMessage(b, "x");
+        if (message.find("follows its sibling to") == std::string::npos) continue;
+        add("bad-compact-follows-past-level.svdag", b,
+            "level " + std::to_string(section) + ": node at byte " + std::to_string(refs[r].node) +
+                ": octant");
+        found = true;
+      }
+    }
+    if (!found) throw std::runtime_error("make_corpus: no follows child to move past its level");
+    // Two leaves referenced once swapped, with their references: the same
+    // DAG, the once-referenced run out of its parents' order.
+    found = false;
+    {
+      const Bytes level = levelBytes(good, 5);
+      const std::vector<CompactRef> refs = compactRefsOf(level);
+      for (size_t r = 0; r < refs.size() && !found; ++r)
+        for (size_t q = r + 1; q < refs.size() && !found; ++q) {
+          if (refs[r].code == 3 || refs[q].code == 3) continue;
+          const uint64_t a = refs[r].value >> 6, c = refs[q].value >> 6;
+          const uint64_t va = c << 6 | (refs[r].value & 63), vc = a << 6 | (refs[q].value & 63);
+          if (va >> refs[r].width || vc >> refs[q].width) continue;
+          Bytes b = good;
+          putBits(b, entryOf(b, 5).offset, refs[r].bit, refs[r].width, va);
+          putBits(b, entryOf(b, 5).offset, refs[q].bit, refs[q].width, vc);
+          sealSection(b, 5);
+          const size_t leafAt = entryOf(b, 6).offset;
+          for (int i = 0; i < 8; ++i) std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
+          sealSection(b, 6);
+          const std::string message = parseMessage(b, "x");
+          if (message.find("out of its parent's order") == std::string::npos) continue;
+          add("bad-compact-once-order.svdag", b, message.substr(message.find("leaf level 6: leaf")));
+          found = true;
+        }
+    }
+    if (!found) throw std::runtime_error("make_corpus: no two once-referenced leaves to swap");
   }
 
   // Truncation, at every stage of the reader.
