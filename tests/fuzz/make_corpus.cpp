@@ -351,9 +351,7 @@ int main(int argc, char** argv) {
         sealSection(b, section);
         const std::string message = parseMessage(b, "x");
         if (message.find("follows its sibling to") == std::string::npos) continue;
-        add("bad-compact-follows-past-level.svdag", b,
-            "level " + std::to_string(section) + ": node at byte " + std::to_string(refs[r].node) +
-                ": octant");
+        add("bad-compact-follows-past-level.svdag", b, message.substr(message.find("level ")));
         found = true;
       }
     }
