@@ -165,6 +165,8 @@ void CompactBuild::expectStageBytes(int depth) {
                    dag.leaves.size()});
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
     const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
+    // The writer's layout: once-referenced children that follow their sibling (code 3).
+    ASSERT_EQ(expected.levels[0][compact::kLayoutByte], compact::kLayoutFollows);
     CompactStageOptions options;
     options.group = group;
     options.threads = 2;

@@ -108,9 +108,12 @@ void expectSameHit(const RayHit& plain, const RayHit& compact, const std::string
 void expectSameTraces(const Dag& dag, const std::string& what) {
   const auto plain = makeDagTracer(dag.view());
   const std::vector<Ray> rays = testRays(dag.depth, uint64_t(dag.depth) * 7919 + dag.leaves.size());
+  // Both layouts: the writer's (follows children) and that of files written before it.
+  for (int layout : {compact::kLayoutFollows, compact::kLayoutWidths})
   for (SymmetryGroup g : kGroups) {
-    const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g));
-    const std::string name = what + " group " + std::to_string(groupSize(g));
+    const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g), layout);
+    const std::string name =
+        what + " group " + std::to_string(groupSize(g)) + " layout " + std::to_string(layout);
     for (int interleave : {1, 4}) {
       const auto compact = makeCompactTracer(dag.depth, spansOf(levels), interleave);
       EXPECT_EQ(compact->bytes(), levels.bytes());
@@ -216,16 +219,19 @@ TEST(CompactTrace, ACompactFileRendersThePlainFilesPicture) {
   scene.effects.shadowSun = Vec3{0.3, 1, 0.2};
   scene.threads = 2;
   const Image expected = render(*makeFileTracer(plainFile.contents()), transform, scene);
-  for (SymmetryGroup g : kGroups) {
-    const std::string path = scratch("compact.svdag");
-    writeCompactSvdag(path, dag.view(), g, transform, "{}");
-    const SvdagFile file = SvdagFile::open(path);
-    ASSERT_FALSE(file.contents().compactLevels.empty());
-    const Image image = render(*makeFileTracer(file.contents()), transform, scene);
-    EXPECT_EQ(image.rgb, expected.rgb) << groupSize(g);
-    EXPECT_EQ(image.depth, expected.depth) << groupSize(g);
-    std::filesystem::remove(path);
-  }
+  // A file of layout 0 (written before layout 1) opens in place, validated, and gives it too.
+  for (int layout : {compact::kLayoutFollows, compact::kLayoutWidths})
+    for (SymmetryGroup g : kGroups) {
+      const std::string path = scratch("compact.svdag");
+      writeCompactSvdag(path, dag.view(), g, transform, "{}", {}, layout);
+      const SvdagFile file = SvdagFile::open(path, false);
+      ASSERT_FALSE(file.contents().compactLevels.empty());
+      EXPECT_EQ(file.contents().compactLevels[0][compact::kLayoutByte], layout);
+      const Image image = render(*makeFileTracer(file.contents()), transform, scene);
+      EXPECT_EQ(image.rgb, expected.rgb) << groupSize(g) << " layout " << layout;
+      EXPECT_EQ(image.depth, expected.depth) << groupSize(g) << " layout " << layout;
+      std::filesystem::remove(path);
+    }
   std::filesystem::remove(plainPath);
 }
 

@@ -214,23 +214,42 @@ for (const id of compactIds) {
     if (l === cplan.depth - 2) moveVoxel(range, at(g, leaves));
   }, 'the compact-leaves section', 'kept');
   const level1 = cplan.levels[1];
-  // The first node of level 1: its first reference's position all ones, its transform 0.
+  // The first node of level 1: its first stored reference wide enough for
+  // position 1 (inside the first node of level 2) given position 1, transform 0.
   const refPast = (l, range, g) => {
     if (l !== 1) return;
     const o = at(g, level1);
-    const header = range[o + 8] | (range[o + 9] << 8);
-    let code = 0;
-    for (let k = 0; k < 8 && !code; ++k) code = (header >> (2 * k)) & 3;
-    const width = range[o + code - 1], tbits = range[o + 3] === 48 ? 6 : 3;
-    for (let bit = 8 * (o + 10) + tbits; bit < 8 * (o + 10) + width; ++bit) range[bit >> 3] |= 1 << (bit & 7);
-    for (let bit = 8 * (o + 10); bit < 8 * (o + 10) + tbits; ++bit) range[bit >> 3] &= ~(1 << (bit & 7));
+    const header = range[o + 8] | (range[o + 9] << 8), tbits = range[o + 3] === 48 ? 6 : 3;
+    const width = [0, range[o], range[o + 1], range[o + 5] === 1 ? tbits : range[o + 2]];
+    let bit = 8 * (o + 10);
+    for (let k = 0; k < 8; ++k) {
+      const code = (header >> (2 * k)) & 3;
+      if (code === 0) continue;
+      if (!(range[o + 5] === 1 && code === 3) && width[code] > tbits) {
+        for (let b = 0; b < width[code]; ++b)
+          if (b === tbits) range[(bit + b) >> 3] |= 1 << ((bit + b) & 7);
+          else range[(bit + b) >> 3] &= ~(1 << ((bit + b) & 7));
+        return;
+      }
+      bit += width[code];
+    }
   };
-  await expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, 'level 1 of the DAG: node at byte 0 refers to byte');
+  await expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, 'level 1 of the DAG: node at byte 0 refers to byte 1,');
   await expectFault(`${id}: reference widths not increasing`, compact.meta, compact.bytes, flip(1, level1, 0, 0xff), 'reference widths');
   await expectFault(`${id}: a second group size`, compact.meta, compact.bytes, flip(2, cplan.levels[2], 3, 0x38 ^ 0x08), 'group of');
   await expectFault(`${id}: an empty node header`, compact.meta, compact.bytes, (l, range, g) => {
     if (l === 1) range[at(g, level1) + 8] = range[at(g, level1) + 9] = 0;
   }, 'level 1 of the DAG: node at byte 0 is empty');
+  // Layout 1 (docs/format.md, section 14): a layout byte of 2, and code 3 on a first child.
+  await expectFault(`${id}: an unknown layout`, compact.meta, compact.bytes, (l, range, g) => {
+    if (l === 1) range[at(g, level1) + 5] = 2;
+  }, 'level 1 of the DAG: layout 2 is unknown (0 or 1)');
+  await expectFault(`${id}: a first child that follows`, compact.meta, compact.bytes, (l, range, g) => {
+    if (l !== 1) return;
+    const o = at(g, level1) + 8, header = range[o] | (range[o + 1] << 8);
+    const edited = header | (3 << ((31 - Math.clz32(header & -header)) & ~1));
+    range[o] = edited & 0xff, range[o + 1] = edited >> 8;
+  }, 'level 1 of the DAG: node at byte 0: its first child follows (code 3), but follows no sibling');
 }
 // Hostile /meta objects: what planOf refuses, with its message.
 function expectPlanFault(what, change, expected) {

@@ -70,23 +70,29 @@ int run(const Options& o) {
         build.threads = o.threads;
         svodag::build(build);
       }
-      std::vector<Entry> entries(3);
+      // The plain DAG, then each group in the writer's layout (1) and in layout 0.
+      std::vector<Entry> entries(5);
       entries[0].label = "plain DAG";
       entries[0].file = std::make_unique<SvdagFile>(SvdagFile::open(base + ".svdag"));
       const SvdagContents& plain = entries[0].file->contents();
       const SymmetryGroup groups[] = {SymmetryGroup::Reflections, SymmetryGroup::Full};
-      for (int g = 0; g < 2; ++g) {
-        const std::string path = base + "-" + compactEncodingKey(groups[g]) + ".svdag";
+      for (int k = 0; k < 4; ++k) {
+        const SymmetryGroup group = groups[k % 2];
+        const int layout = k < 2 ? compact::kLayout : compact::kLayoutWidths;
+        const std::string path = base + "-" + compactEncodingKey(group) + "-layout" +
+                                 std::to_string(layout) + ".svdag";
         if (!std::filesystem::exists(path))
-          writeCompactSvdag(path, plain.dag, groups[g], plain.transform, plain.metadataJson);
-        entries[size_t(g + 1)].label = compactEncodingName(groups[g]);
-        entries[size_t(g + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
+          writeCompactSvdag(path, plain.dag, group, plain.transform, plain.metadataJson, {},
+                            layout);
+        entries[size_t(k + 1)].label =
+            compactEncodingName(group) + ", layout " + std::to_string(layout);
+        entries[size_t(k + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
       }
       for (Entry& e : entries) {
         e.tracer = makeFileTracer(e.file->contents());
         e.picture = render(*e.tracer, e.file->contents().transform, sceneOf(o, true));
       }
-      // The plain DAG's shadow rays, traced by all three: the hits are the same voxels'.
+      // The plain DAG's shadow rays, traced by all five: the hits are the same voxels'.
       const std::vector<ShadowBatch> shadowRays =
           recordShadowRays(*entries[0].tracer, plain.transform, sceneOf(o, true));
       // In turns, best of `turns`: a burst of load slows one turn of each, not all of one.
