@@ -214,27 +214,34 @@ for (const id of compactIds) {
     if (l === cplan.depth - 2) moveVoxel(range, at(g, leaves));
   }, 'the compact-leaves section', 'kept');
   const level1 = cplan.levels[1];
-  // The first node of level 1: its first stored reference wide enough for
-  // position 1 (inside the first node of level 2) given position 1, transform 0.
+  // The first stored reference of level 1 wide enough for position 1 (inside
+  // the first node of level 2) given position 1, transform 0.
+  const firstWide = (range, o) => {
+    const tbits = range[o + 3] === 48 ? 6 : 3, follows = range[o + 5] === 1;
+    const width = [0, range[o], range[o + 1], follows ? tbits : range[o + 2]];
+    for (let node = 0; 8 + node + 2 <= level1.bytes; ) {
+      const header = range[o + 8 + node] | (range[o + 9 + node] << 8);
+      let bit = 8 * (o + 8 + node) + 16;
+      for (let k = 0; k < 8; ++k) {
+        const code = (header >> (2 * k)) & 3;
+        if (code === 0) continue;
+        if (!(follows && code === 3) && width[code] > tbits) return { node, bit, width: width[code], tbits };
+        bit += width[code];
+      }
+      node = Math.ceil(bit / 8) - o - 8;
+    }
+    return null;
+  };
+  const wide = firstWide(compact.bytes, level1.offset);
+  if (!wide) fail(`${id}: no reference of level 1 holds position 1`);
   const refPast = (l, range, g) => {
     if (l !== 1) return;
-    const o = at(g, level1);
-    const header = range[o + 8] | (range[o + 9] << 8), tbits = range[o + 3] === 48 ? 6 : 3;
-    const width = [0, range[o], range[o + 1], range[o + 5] === 1 ? tbits : range[o + 2]];
-    let bit = 8 * (o + 10);
-    for (let k = 0; k < 8; ++k) {
-      const code = (header >> (2 * k)) & 3;
-      if (code === 0) continue;
-      if (!(range[o + 5] === 1 && code === 3) && width[code] > tbits) {
-        for (let b = 0; b < width[code]; ++b)
-          if (b === tbits) range[(bit + b) >> 3] |= 1 << ((bit + b) & 7);
-          else range[(bit + b) >> 3] &= ~(1 << ((bit + b) & 7));
-        return;
-      }
-      bit += width[code];
-    }
+    const { bit, width, tbits } = firstWide(range, at(g, level1));
+    for (let b = 0; b < width; ++b)
+      if (b === tbits) range[(bit + b) >> 3] |= 1 << ((bit + b) & 7);
+      else range[(bit + b) >> 3] &= ~(1 << ((bit + b) & 7));
   };
-  await expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, 'level 1 of the DAG: node at byte 0 refers to byte 1,');
+  await expectFault(`${id}: a reference to no node of the level below`, compact.meta, compact.bytes, refPast, `level 1 of the DAG: node at byte ${wide.node} refers to byte 1,`);
   await expectFault(`${id}: reference widths not increasing`, compact.meta, compact.bytes, flip(1, level1, 0, 0xff), 'reference widths');
   await expectFault(`${id}: a second group size`, compact.meta, compact.bytes, flip(2, cplan.levels[2], 3, 0x38 ^ 0x08), 'group of');
   await expectFault(`${id}: an empty node header`, compact.meta, compact.bytes, (l, range, g) => {
