@@ -820,7 +820,8 @@ ColourAttribute ColourAttribute::parse(const DagView& dag,
           [&](uint64_t at) { starts[at >> 6] |= uint64_t{1} << (at & 63); },
           [](uint64_t, uint64_t) {});
       addStarts(std::move(starts));
-      a.compact_.emplace_back(level, compactLevels[size_t(l) + 1], l + 2 == int(compactLevels.size()));
+      a.compact_.emplace_back(level, compactLevels[size_t(l) + 1],
+                              l + 2 == int(compactLevels.size()));
     }
     a.compactLeaves_ = compactLevels.back();
     a.transformBits_ = transformBits(SymmetryGroup(compactLevels[0][3]));

@@ -101,8 +101,8 @@ class BitWriter {
 
 // One node's bytes: its header (a width code per set octant) and its
 // references; `places[s]`, `transforms[s]`: the s-th child's. In layout 1 a
-// child whose position is its previous sibling's end gets code 3 and only
-// its transform's bits.
+// child whose position is the end of the earlier sibling's child furthest
+// into the level below gets code 3 and only its transform's bits.
 void appendNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
                 SymmetryGroup group, uint8_t mask, const uint64_t* places,
                 const uint8_t* transforms, int layout) {
@@ -190,15 +190,14 @@ uint64_t CompactLevels::bytes() const {
 
 int compactReferenceBits(uint64_t value) { return bitsFor(value); }
 
-std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing,
-                                              int layout) {
+std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing, int layout) {
   return chooseWidths(needing, layout);
 }
 
 std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
                                         uint8_t rootTransform, int layout) {
-  return {widths[0], widths[1], widths[2], uint8_t(groupSize(group)), rootTransform,
-          uint8_t(layout), 0, 0};
+  return {widths[0],     widths[1],       widths[2], uint8_t(groupSize(group)),
+          rootTransform, uint8_t(layout), 0,         0};
 }
 
 void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
@@ -319,7 +318,9 @@ CompactLevels encodeCompact(const SymDag& dag, int layout) {
     std::vector<uint8_t>& bytes = out.levels[l];
     placeOf = encodeCompactLevel(
         dag.interior[l], dag.group, uint8_t(l == 0 ? dag.rootTransform : 0), order[l], placeOf,
-        [&](std::span<const uint8_t> piece) { bytes.insert(bytes.end(), piece.begin(), piece.end()); },
+        [&](std::span<const uint8_t> piece) {
+          bytes.insert(bytes.end(), piece.begin(), piece.end());
+        },
         layout);
     out.nodes[l] = dag.interior[l].nodeCount();
   }
@@ -476,7 +477,7 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
     const CompactLevelView view(levels[l]);
     const std::vector<uint64_t>& startsBelow = l + 2 == count ? starts[0] : starts[l + 1];
     int slot = 0;
-    uint64_t node = 0, previous = 0;  // the node's offset; its last child's stored index
+    uint64_t node = 0, furthest = 0;  // the node's offset; its children's last stored index
     walkCompactNodes(
         levels[l], unchecked,
         [&](uint64_t at) {
@@ -492,12 +493,13 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
                   ? reference
                   : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), reference) -
                              startsBelow.begin());
-          // The writer's rule: code 3 exactly where the child follows its sibling's.
-          if (follows && code != 3 && slot > 0 && child == previous + 1)
+          // The writer's rule: code 3 exactly where the child is the node
+          // after the earlier sibling's furthest into the level below.
+          if (follows && code != 3 && slot > 0 && child == furthest + 1)
             fail(name, l, count,
                  "node at byte " + std::to_string(node) + ": octant " + std::to_string(octant) +
                      " has a reference where it follows its sibling (code 3 is canonical)");
-          previous = child;
+          if (slot == 0 || child > furthest) furthest = child;
           parsed[l].back().kids[size_t(slot++)] = {uint32_t(child), uint8_t(value & transformMask)};
         },
         levels[l + 1], l + 2 == count);
@@ -537,8 +539,9 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
     const size_t belowCount = canonicalOf.size();
     canonicalOf.assign(keys.size(), 0);
     for (size_t k = 0; k < byKey.size(); ++k) canonicalOf[byKey[k]] = uint32_t(k);
-    if (follows) checkOnceOrder(name, l, count, parsed[l], canonicalOf, belowCount,
-                                l + 2 == count ? std::vector<uint64_t>() : starts[l + 1]);
+    if (follows)
+      checkOnceOrder(name, l, count, parsed[l], canonicalOf, belowCount,
+                     l + 2 == count ? std::vector<uint64_t>() : starts[l + 1]);
     for (size_t k = 0; k < byKey.size(); ++k) {
       const auto& key = keys[byKey[k]];
       level.masks.push_back(uint8_t(key[0]));

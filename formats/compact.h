@@ -134,17 +134,21 @@ class CompactLevelView {
     }
     return value & valueMask_[code];
   }
-  // From the last octant before `octant` whose position is stored, the
-  // sizes of the children from there on: at most 7 headers of the level below.
+  // The end of the earlier sibling's child that lies furthest into the
+  // level below: the siblings' positions in octant order, a follows one
+  // from the furthest before it (at most 7 headers of the level below).
   uint64_t followsPosition(uint64_t node, uint32_t header, int octant) const {
-    int from = octant - 1;
-    while (from >= 0 && ((header >> (2 * from) & 3) == 0 || (header >> (2 * from) & 3) == 3))
-      --from;
-    if (from < 0) return 0;  // a first child that follows: refused by the validator
-    uint64_t position = stored(node, header, from) >> transformBits_;
-    for (int o = from; o < octant; ++o)
-      if (header >> (2 * o) & 3) position += belowBytes(position);
-    return position;
+    uint64_t furthest = 0;
+    bool any = false;
+    for (int o = 0; o < octant; ++o) {
+      const int code = int(header >> (2 * o) & 3);
+      if (code == 0) continue;
+      const uint64_t position = code == 3 ? (any ? furthest + belowBytes(furthest) : 0)
+                                          : stored(node, header, o) >> transformBits_;
+      if (!any || position > furthest) furthest = position;
+      any = true;
+    }
+    return any ? furthest + belowBytes(furthest) : 0;  // none: refused by the validator
   }
   // The size of the node of the level below at `position` (a leaf: 1).
   uint64_t belowBytes(uint64_t position) const {
@@ -178,7 +182,8 @@ class CompactLevelView {
 
 // Views of every interior level of `levels` (root first, leaves last), each
 // with the level below.
-std::vector<CompactLevelView> compactLevelViews(const std::vector<std::span<const uint8_t>>& levels);
+std::vector<CompactLevelView> compactLevelViews(
+    const std::vector<std::span<const uint8_t>>& levels);
 
 // Deterministic: the same SymDag gives the same bytes. `layout`: the
 // writer's (1), or 0 for the bytes of files written before layout 1.
@@ -209,10 +214,14 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
 // many values that do not follow need 1..64 bits; the level's prefix; one
 // node appended, `places` its children's in octant order (compact::place).
 int compactReferenceBits(uint64_t value);
-// Whether child s of a node (its children's places in octant order) follows child s - 1.
+// Whether child s of a node (its children's places in octant order)
+// follows: its position is the end of the earlier child furthest into the level below.
 inline bool compactChildFollows(int layout, const uint64_t* places, int s) {
-  return layout == compact::kLayoutFollows && s > 0 &&
-         compact::placePosition(places[s]) == compact::placeEnd(places[s - 1]);
+  if (layout != compact::kLayoutFollows || s == 0) return false;
+  int furthest = 0;
+  for (int k = 1; k < s; ++k)
+    if (compact::placePosition(places[k]) > compact::placePosition(places[furthest])) furthest = k;
+  return compact::placePosition(places[s]) == compact::placeEnd(places[furthest]);
 }
 std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing,
                                               int layout = compact::kLayout);

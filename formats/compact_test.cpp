@@ -215,12 +215,13 @@ TEST(Compact, ReferencesUseTheShortestWidth) {
 
 // Layout 1 (docs/format.md, section 14): the once-referenced run of each
 // level in its parents' order, and code 3 on exactly the children that are
-// the node after their previous sibling's, never on a first child.
+// the node after the earlier sibling's furthest into the level below, never
+// on a first child.
 TEST(Compact, FollowsStandsExactlyWhereTheChildIsTheNextNode) {
   for (SymmetryGroup g : kGroups)
     for (uint64_t seed = 1; seed <= 3; ++seed) {
-      const SymDag sym = symmetricDagOf(
-          reduceToDag(buildSvo(testing::randomSurfaceVoxels(7, seed))).view(), g);
+      const SymDag sym =
+          symmetricDagOf(reduceToDag(buildSvo(testing::randomSurfaceVoxels(7, seed))).view(), g);
       const CompactLevels c = encodeCompact(sym);
       const auto levels = spansOf(c);
       const std::vector<CompactLevelView> views = compactLevelViews(levels);
@@ -238,22 +239,24 @@ TEST(Compact, FollowsStandsExactlyWhereTheChildIsTheNextNode) {
             at += (bits + 7) / 8;
           }
         const auto indexOf = [&](uint64_t position) {
-          return leaves ? position
-                        : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(),
-                                                    position) -
-                                   startsBelow.begin());
+          return leaves
+                     ? position
+                     : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), position) -
+                                startsBelow.begin());
         };
         for (uint64_t at = 0; at < views[l].size();) {
           const uint32_t h = views[l].header(at);
-          uint64_t bits = 16, previous = 0;
+          uint64_t bits = 16, furthest = 0;
           bool first = true;
           for (int o = 0; o < 8; ++o) {
             const int code = int(h >> (2 * o) & 3);
             if (code == 0) continue;
             const uint64_t child = indexOf(views[l].reference(at, h, o) >> tbits);
-            EXPECT_EQ(code == 3, !first && child == previous + 1) << "level " << l << " node " << at;
+            EXPECT_EQ(code == 3, !first && child == furthest + 1)
+                << "level " << l << " node " << at;
             follows += code == 3;
-            previous = child, first = false;
+            if (first || child > furthest) furthest = child;
+            first = false;
             bits += uint64_t(views[l].width(code));
           }
           at += (bits + 7) / 8;

@@ -1067,8 +1067,8 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
         s.places[c] = v.place;
         s.transforms[c] = v.transform;
         if (!compactChildFollows(compact::kLayout, s.places, c))
-          ++needing[size_t(compactReferenceBits(compact::placePosition(v.place) << tbits |
-                                                v.transform))];
+          ++needing[size_t(
+              compactReferenceBits(compact::placePosition(v.place) << tbits | v.transform))];
       }
       stored.push(s);
     }
@@ -1081,7 +1081,8 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
   for (StoredNode s; stored.next(s);) {
     const uint64_t at = written + bytes.size();
     appendCompactNode(bytes, widths, group, s.mask, s.places, s.transforms);
-    offsetOf->push({compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at), s.k});
+    offsetOf->push(
+        {compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at), s.k});
     if (bytes.size() >= (size_t{1} << 20)) {
       file.write(bytes);
       written += bytes.size();

@@ -110,70 +110,71 @@ void expectSameTraces(const Dag& dag, const std::string& what) {
   const std::vector<Ray> rays = testRays(dag.depth, uint64_t(dag.depth) * 7919 + dag.leaves.size());
   // Both layouts: the writer's (follows children) and that of files written before it.
   for (int layout : {compact::kLayoutFollows, compact::kLayoutWidths})
-  for (SymmetryGroup g : kGroups) {
-    const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g), layout);
-    const std::string name =
-        what + " group " + std::to_string(groupSize(g)) + " layout " + std::to_string(layout);
-    for (int interleave : {1, 4}) {
-      const auto compact = makeCompactTracer(dag.depth, spansOf(levels), interleave);
-      EXPECT_EQ(compact->bytes(), levels.bytes());
-      EXPECT_EQ(compact->bounds().lo, plain->bounds().lo) << name;
-      EXPECT_EQ(compact->bounds().hi, plain->bounds().hi) << name;
-      EXPECT_EQ(compact->occupied().lo, plain->occupied().lo) << name;
-      EXPECT_EQ(compact->occupied().hi, plain->occupied().hi) << name;
-      size_t hits = 0;
-      std::vector<std::array<double, 3>> onFaces;  // a little above each face hit
-      for (size_t i = 0; i < rays.size(); ++i) {
-        const Ray& r = rays[i];
-        const RayHit hit = compact->trace(r.origin, r.direction);
-        hits += hit.hit;
-        if (hit.hit && hit.normalSign != 0) {
-          std::array<double, 3> from;
-          for (int a = 0; a < 3; ++a) from[a] = double(hit.voxel[a]) + 0.5;
-          from[hit.axis] += hit.normalSign * (0.5 + 1e-4);
-          onFaces.push_back(from);
-          // The bricks around the voxel, as smooth normals read them.
-          std::array<int64_t, 3> corner;
-          for (int a = 0; a < 3; ++a) corner[a] = (hit.voxel[a] - 2) >> 2 << 2;
-          EXPECT_EQ(plain->bricksAt(corner), compact->bricksAt(corner)) << name << " ray " << i;
+    for (SymmetryGroup g : kGroups) {
+      const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g), layout);
+      const std::string name =
+          what + " group " + std::to_string(groupSize(g)) + " layout " + std::to_string(layout);
+      for (int interleave : {1, 4}) {
+        const auto compact = makeCompactTracer(dag.depth, spansOf(levels), interleave);
+        EXPECT_EQ(compact->bytes(), levels.bytes());
+        EXPECT_EQ(compact->bounds().lo, plain->bounds().lo) << name;
+        EXPECT_EQ(compact->bounds().hi, plain->bounds().hi) << name;
+        EXPECT_EQ(compact->occupied().lo, plain->occupied().lo) << name;
+        EXPECT_EQ(compact->occupied().hi, plain->occupied().hi) << name;
+        size_t hits = 0;
+        std::vector<std::array<double, 3>> onFaces;  // a little above each face hit
+        for (size_t i = 0; i < rays.size(); ++i) {
+          const Ray& r = rays[i];
+          const RayHit hit = compact->trace(r.origin, r.direction);
+          hits += hit.hit;
+          if (hit.hit && hit.normalSign != 0) {
+            std::array<double, 3> from;
+            for (int a = 0; a < 3; ++a) from[a] = double(hit.voxel[a]) + 0.5;
+            from[hit.axis] += hit.normalSign * (0.5 + 1e-4);
+            onFaces.push_back(from);
+            // The bricks around the voxel, as smooth normals read them.
+            std::array<int64_t, 3> corner;
+            for (int a = 0; a < 3; ++a) corner[a] = (hit.voxel[a] - 2) >> 2 << 2;
+            EXPECT_EQ(plain->bricksAt(corner), compact->bricksAt(corner)) << name << " ray " << i;
+          }
+          expectSameHit(plain->trace(r.origin, r.direction), hit,
+                        name + " ray " + std::to_string(i));
+          const double limit = double(int64_t{1} << dag.depth) * 0.7;
+          expectSameHit(plain->trace(r.origin, r.direction, limit, 0.002),
+                        compact->trace(r.origin, r.direction, limit, 0.002),
+                        name + " cone ray " + std::to_string(i));
         }
-        expectSameHit(plain->trace(r.origin, r.direction), hit, name + " ray " + std::to_string(i));
-        const double limit = double(int64_t{1} << dag.depth) * 0.7;
-        expectSameHit(plain->trace(r.origin, r.direction, limit, 0.002),
-                      compact->trace(r.origin, r.direction, limit, 0.002),
-                      name + " cone ray " + std::to_string(i));
+        EXPECT_GT(hits, rays.size() / 10) << name << ": rays that hit something";
+        // A batch sharing one origin (primary rays from an eye), and the beam bound.
+        const std::array<double, 3> eye = rays[0].origin;
+        std::vector<std::array<double, 3>> directions;
+        for (const Ray& r : rays) directions.push_back(r.direction);
+        std::vector<RayHit> plainHits(rays.size()), compactHits(rays.size());
+        const std::array<std::array<double, 3>, 1> eyes = {eye};
+        plain->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, plainHits);
+        compact->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, compactHits);
+        for (size_t i = 0; i < rays.size(); ++i)
+          expectSameHit(plainHits[i], compactHits[i], name + " batch ray " + std::to_string(i));
+        // A batch from the faces towards one sun (a beam's shadow rays).
+        const std::array<std::array<double, 3>, 1> sun = {{{0.3, 1, 0.2}}};
+        std::vector<RayHit> plainShadows(onFaces.size()), compactShadows(onFaces.size());
+        plain->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, plainShadows);
+        compact->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, compactShadows);
+        size_t shadowed = 0;
+        for (size_t i = 0; i < onFaces.size(); ++i) {
+          shadowed += compactShadows[i].hit;
+          expectSameHit(plainShadows[i], compactShadows[i],
+                        name + " shadow ray " + std::to_string(i));
+        }
+        EXPECT_GT(shadowed, 0u) << name;
+        const double n = double(int64_t{1} << dag.depth);
+        const std::array<std::array<double, 3>, 4> corners = {
+            {{n, n * 0.9, n}, {n * 0.9, n, n}, {n * 0.8, n * 0.9, n}, {n * 0.9, n * 0.8, n}}};
+        const std::array<double, 3> beamEye = {-0.3 * n, -0.2 * n, -0.4 * n};
+        EXPECT_EQ(plain->beamStart(beamEye, corners, 4), compact->beamStart(beamEye, corners, 4))
+            << name;
       }
-      EXPECT_GT(hits, rays.size() / 10) << name << ": rays that hit something";
-      // A batch sharing one origin (primary rays from an eye), and the beam bound.
-      const std::array<double, 3> eye = rays[0].origin;
-      std::vector<std::array<double, 3>> directions;
-      for (const Ray& r : rays) directions.push_back(r.direction);
-      std::vector<RayHit> plainHits(rays.size()), compactHits(rays.size());
-      const std::array<std::array<double, 3>, 1> eyes = {eye};
-      plain->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, plainHits);
-      compact->traceMany(RayBatch(eyes, directions), kNoLimit, 0, 0, compactHits);
-      for (size_t i = 0; i < rays.size(); ++i)
-        expectSameHit(plainHits[i], compactHits[i], name + " batch ray " + std::to_string(i));
-      // A batch from the faces towards one sun (a beam's shadow rays).
-      const std::array<std::array<double, 3>, 1> sun = {{{0.3, 1, 0.2}}};
-      std::vector<RayHit> plainShadows(onFaces.size()), compactShadows(onFaces.size());
-      plain->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, plainShadows);
-      compact->traceMany(RayBatch(onFaces, sun), kNoLimit, 0, 0, compactShadows);
-      size_t shadowed = 0;
-      for (size_t i = 0; i < onFaces.size(); ++i) {
-        shadowed += compactShadows[i].hit;
-        expectSameHit(plainShadows[i], compactShadows[i],
-                      name + " shadow ray " + std::to_string(i));
-      }
-      EXPECT_GT(shadowed, 0u) << name;
-      const double n = double(int64_t{1} << dag.depth);
-      const std::array<std::array<double, 3>, 4> corners = {
-          {{n, n * 0.9, n}, {n * 0.9, n, n}, {n * 0.8, n * 0.9, n}, {n * 0.9, n * 0.8, n}}};
-      const std::array<double, 3> beamEye = {-0.3 * n, -0.2 * n, -0.4 * n};
-      EXPECT_EQ(plain->beamStart(beamEye, corners, 4), compact->beamStart(beamEye, corners, 4))
-          << name;
     }
-  }
 }
 
 }  // namespace

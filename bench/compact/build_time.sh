@@ -12,7 +12,8 @@
 # (copied out of a build: libsvodag_*.so beside the binary, loaded through
 # LD_LIBRARY_PATH, which comes before the binary's RUNPATH), whose compact
 # build runs in the same turns ("compact (base)"), its bytes checked
-# against this build's.
+# against this build's (SAME_BYTES=0: not checked, for a BASE that writes
+# another layout).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 top=$(cd "$here/../.." && pwd)
@@ -59,7 +60,7 @@ for mesh in "${meshes[@]}"; do
           cpu[$kind]=$c wall[$kind]=$elapsed rss[$kind]=$((kb / 1024))
         fi
         bytes[$kind]=$(stat -c %s "$out")
-        if [ "$kind" = compact ] && [ -e "$work/$name-$depth-base.svdag" ]; then
+        if [ "$kind" = compact ] && [ "${SAME_BYTES:-1}" = 1 ] && [ -e "$work/$name-$depth-base.svdag" ]; then
           cmp -s "$out" "$work/$name-$depth-base.svdag" ||
             { echo "build_time.sh: $name at depth $depth: the compact bytes differ from BASE's" >&2; exit 1; }
           rm -f "$work/$name-$depth-base.svdag"

@@ -79,8 +79,8 @@ int run(const Options& o) {
       for (int k = 0; k < 4; ++k) {
         const SymmetryGroup group = groups[k % 2];
         const int layout = k < 2 ? compact::kLayout : compact::kLayoutWidths;
-        const std::string path = base + "-" + compactEncodingKey(group) + "-layout" +
-                                 std::to_string(layout) + ".svdag";
+        const std::string path =
+            base + "-" + compactEncodingKey(group) + "-layout" + std::to_string(layout) + ".svdag";
         if (!std::filesystem::exists(path))
           writeCompactSvdag(path, plain.dag, group, plain.transform, plain.metadataJson, {},
                             layout);

@@ -13,8 +13,8 @@
 // bytes zero), each node (header not 0, no reference cut short, no first
 // child that follows, transforms below the group size), each reference (an
 // interior one at the start of a node of the level below, a leaf one below
-// the leaf count; a layout-1 "follows" child, code 3, is the node after its
-// previous sibling's in the level below), one root node.
+// the leaf count; a layout-1 "follows" child, code 3, is the node after the
+// earlier sibling's furthest into the level below), one root node.
 // Not checked: the canonical order (the re-encoding), which neither bounds
 // nor the picture depend on.
 
@@ -150,8 +150,10 @@ export class CompactExpander {
     for (let n = 0; n < a.count; ++n)
       for (let r = a.refStart[n]; r < a.refStart[n + 1]; ++r) {
         if (a.follows[r]) {
-          // Its position is its sibling's plus that sibling's size: the next node below.
-          const child = a.child[r - 1] + 1;
+          // The node after the earlier sibling's furthest into the level below.
+          let furthest = 0;
+          for (let k = a.refStart[n]; k < r; ++k) furthest = Math.max(furthest, a.child[k]);
+          const child = furthest + 1;
           if (child >= level.count)
             throw new Error(`level ${l - 1} of the DAG: node at byte ${a.at[n]}: a child follows the last ${leaves ? 'leaf' : 'node'} of level ${l}`);
           a.child[r] = child;

@@ -343,7 +343,8 @@ int main(int argc, char** argv) {
       uint64_t last = entryOf(good, 6).itemCount - 1;
       if (!leaves) last = compactRefsOf(levelBytes(good, section + 1)).back().node;
       for (size_t r = 0; r + 1 < refs.size() && !found; ++r) {
-        if (refs[r].code == 3 || refs[r + 1].code != 3 || refs[r + 1].node != refs[r].node) continue;
+        if (refs[r].code == 3 || refs[r + 1].code != 3 || refs[r + 1].node != refs[r].node)
+          continue;
         const uint64_t value = last << 6 | (refs[r].value & 63);
         if (refs[r].width < 64 && value >> refs[r].width) continue;
         Bytes b = good;
@@ -373,11 +374,13 @@ int main(int argc, char** argv) {
           putBits(b, entryOf(b, 5).offset, refs[q].bit, refs[q].width, vc);
           sealSection(b, 5);
           const size_t leafAt = entryOf(b, 6).offset;
-          for (int i = 0; i < 8; ++i) std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
+          for (int i = 0; i < 8; ++i)
+            std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
           sealSection(b, 6);
           const std::string message = parseMessage(b, "x");
           if (message.find("out of its parent's order") == std::string::npos) continue;
-          add("bad-compact-once-order.svdag", b, message.substr(message.find("leaf level 6: leaf")));
+          add("bad-compact-once-order.svdag", b,
+              message.substr(message.find("leaf level 6: leaf")));
           found = true;
         }
     }
