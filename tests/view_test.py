@@ -578,14 +578,34 @@ try:
         with open(compact_file, "rb") as f:
             compact_bytes = f.read()
         o = kmeta["levels"][1]["offset"]
-        header = compact_bytes[o + 8] | compact_bytes[o + 9] << 8
-        code = next((header >> (2 * k)) & 3 for k in range(8) if (header >> (2 * k)) & 3)
-        width, tbits = compact_bytes[o + code - 1], 6 if compact_bytes[o + 3] == 48 else 3
-        value = int.from_bytes(compact_bytes[o + 10:o + 18], "little")
-        value = (value & ~((1 << width) - 1)) | (((1 << width) - 1) & ~((1 << tbits) - 1))  # position all ones, transform 0
+        # The first stored reference of level 1 with position bits (a layout-1
+        # "follows" child stores only its transform, and a narrow code may too).
+        tbits, follows = (6 if compact_bytes[o + 3] == 48 else 3), compact_bytes[o + 5] == 1
+        width = [0, compact_bytes[o], compact_bytes[o + 1], tbits if follows else compact_bytes[o + 2]]
+
+        def first_wide():
+            node = 0
+            while 8 + node + 2 <= kmeta["levels"][1]["bytes"]:
+                header = compact_bytes[o + 8 + node] | compact_bytes[o + 9 + node] << 8
+                bit = 8 * (o + 8 + node) + 16
+                for k in range(8):
+                    code = (header >> (2 * k)) & 3
+                    if code == 0:
+                        continue
+                    if not (follows and code == 3) and width[code] > tbits:
+                        return node, bit, width[code]
+                    bit += width[code]
+                node = (bit + 7) // 8 - o - 8
+            fail("no reference of the compact DAG's level 1 holds a position")
+
+        node, bit, w = first_wide()
+        start, end = bit // 8, (bit + w + 7) // 8
+        field = int.from_bytes(compact_bytes[start:end], "little")
+        ones, transform = ((1 << w) - 1) << (bit % 8), ((1 << tbits) - 1) << (bit % 8)
+        field = (field & ~ones) | (ones & ~transform)  # position all ones, transform 0
         hostile([
-            ("a compact reference to no node", garbled_bytes(compact_id, o + 10, value.to_bytes(8, "little")), "",
-             "level 1 of the DAG: node at byte 0 refers to byte"),
+            ("a compact reference to no node", garbled_bytes(compact_id, start, field.to_bytes(end - start, "little")), "",
+             f"level 1 of the DAG: node at byte {node} refers to byte"),
             ("a compact node's empty header", garbled_bytes(compact_id, o + 8, b"\0\0"), "", "level 1 of the DAG: node at byte 0 is empty"),
         ], compact_id, 200)
         Hostile.alter = None
