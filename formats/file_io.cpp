@@ -195,6 +195,17 @@ std::string temporarySuffix() {
   return ".tmp-" + name + "-" + std::to_string(::getpid());
 }
 
+std::vector<std::string> folderEntries(const std::string& folder) {
+  std::vector<std::string> entries;
+  std::error_code error;
+  // increment(error), not ++, which would throw.
+  for (std::filesystem::directory_iterator entry(folder, error), end; !error && entry != end;
+       entry.increment(error))
+    entries.push_back(entry->path().string());
+  if (error) throwIoError(folder, "cannot list", error);
+  return entries;
+}
+
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {
   const std::string mine = temporarySuffix();
   const std::string thisHost = mine.substr(5, mine.rfind('-') - 5);

@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <sys/stat.h>
 
@@ -85,6 +86,11 @@ void writeExactlyAt(int fd, const std::string& path, const void* data, size_t by
 // `directory` ("NAME.tmp-PID" whose process is gone); only names starting
 // with `prefix` when it is given. Returns how many it removed.
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix = "");
+
+// The paths of the entries of `folder` (FOLDER/NAME), read through error
+// codes: a failed read is an Error(Io) naming the folder, with its errno,
+// never a filesystem_error.
+std::vector<std::string> folderEntries(const std::string& folder);
 
 // ".tmp-HOST-PID": what a temporary file's name ends in. Stale ones are
 // those of this host whose process is gone (removeStaleTemporaries).

@@ -148,16 +148,14 @@ void WorkDir::clearLevels() const {
   std::error_code error;
   fs::create_directories(levelsFolder(), error);
   if (error) throwIoError(levelsFolder(), "cannot create", error);
-  std::vector<fs::path> stale;
-  // increment(error), not ++: a failed read of the folder is an Error(Io), not filesystem_error.
-  for (fs::directory_iterator entry(levelsFolder(), error), end; !error && entry != end;
-       entry.increment(error)) {
-    const std::string name = entry->path().filename().string();
-    // A colour level whole under its own name: the journal says whether it is reused.
-    if (!(name.starts_with("level-") && name.ends_with(".colour"))) stale.push_back(entry->path());
-  }
-  crashPoint("workdir-list", error);
+  crashPoint("workdir-list", error);  // tests/enospc_test.sh: the listing fails as ENOSPC
   if (error) throwIoError(levelsFolder(), "cannot list", error);
+  std::vector<fs::path> stale;
+  for (const std::string& path : folderEntries(levelsFolder())) {
+    const std::string name = fs::path(path).filename().string();
+    // A colour level whole under its own name: the journal says whether it is reused.
+    if (!(name.starts_with("level-") && name.ends_with(".colour"))) stale.push_back(path);
+  }
   for (const fs::path& path : stale) {
     fs::remove_all(path, error);
     if (error) throwIoError(path.string(), "cannot remove", error);

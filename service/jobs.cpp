@@ -22,6 +22,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "service/paths.h"
 
 namespace svodag::service {
@@ -183,11 +184,9 @@ void createFolder(const std::string& path) {
 
 std::vector<std::filesystem::path> entriesOf(const std::string& folder) {
   std::vector<std::filesystem::path> entries;
-  std::error_code error;
-  for (std::filesystem::directory_iterator entry(folder, error), end; !error && entry != end;
-       entry.increment(error))
-    entries.push_back(std::filesystem::absolute(entry->path(), error));
-  if (error) throwIoError(folder, "cannot list", error);
+  std::error_code ignored;
+  for (const std::string& path : folderEntries(folder))
+    entries.push_back(std::filesystem::absolute(path, ignored));
   return entries;
 }
 
