@@ -173,9 +173,7 @@ int runBuild(const BuildOptions& build) {
 // --each: one build per input; a failed input is reported at the end and
 // the others go on (unless --strict).
 int runBuildEach(const BuildOptions& batch) {
-  std::error_code error;
-  std::filesystem::create_directories(batch.output, error);
-  if (error) throwIoError(batch.output, "cannot create the output folder", error);
+  createFolder(batch.output, "cannot create the output folder");
   std::vector<std::string> failures;
   int worst = 0;
   for (const std::string& input : batch.inputs) {

@@ -206,14 +206,33 @@ std::vector<std::string> folderEntries(const std::string& folder) {
   return entries;
 }
 
+bool pathExists(const std::string& path) {
+  std::error_code error;
+  const bool exists = std::filesystem::exists(path, error);
+  if (error && systemErrorOf(error) != ENOENT && systemErrorOf(error) != ENOTDIR)
+    throwIoError(path, "cannot read its status", error);
+  return exists;
+}
+
+void createFolder(const std::string& folder, const std::string& action) {
+  std::error_code error;
+  std::filesystem::create_directories(folder, error);
+  if (error) throwIoError(folder, action, error);
+}
+
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix) {
   const std::string mine = temporarySuffix();
   const std::string thisHost = mine.substr(5, mine.rfind('-') - 5);
+  std::vector<std::string> entries;
+  try {
+    entries = folderEntries(directory.empty() ? "." : directory);
+  } catch (const Error& e) {
+    if (e.systemError() != ENOENT) throw;
+    return 0;  // a folder not made yet (an output's) holds no temporaries
+  }
   int removed = 0;
-  std::error_code error;
-  for (const auto& entry :
-       std::filesystem::directory_iterator(directory.empty() ? "." : directory, error)) {
-    const std::string name = entry.path().filename().string();
+  for (const std::string& path : entries) {
+    const std::string name = std::filesystem::path(path).filename().string();
     const size_t mark = name.rfind(".tmp-");
     if (mark == std::string::npos || name.compare(0, prefix.size(), prefix) != 0) continue;
     // ".tmp-HOST-PID": only this host's writers can be known to be gone.
@@ -226,7 +245,7 @@ int removeStaleTemporaries(const std::string& directory, const std::string& pref
     if (::kill(pid_t(std::stoi(pid)), 0) == 0 || errno != ESRCH)
       continue;  // its writer may still run
     std::error_code ignored;
-    if (std::filesystem::remove(entry.path(), ignored)) ++removed;
+    if (std::filesystem::remove(path, ignored)) ++removed;
   }
   return removed;
 }

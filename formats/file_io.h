@@ -84,13 +84,21 @@ void writeExactlyAt(int fd, const std::string& path, const void* data, size_t by
 
 // Removes the temporary files that writers killed mid-write left in
 // `directory` ("NAME.tmp-PID" whose process is gone); only names starting
-// with `prefix` when it is given. Returns how many it removed.
+// with `prefix` when it is given. Returns how many it removed. A folder not
+// there holds none; one that cannot be listed is Error(Io) (folderEntries).
 int removeStaleTemporaries(const std::string& directory, const std::string& prefix = "");
 
 // The paths of the entries of `folder` (FOLDER/NAME), read through error
 // codes: a failed read is an Error(Io) naming the folder, with its errno,
 // never a filesystem_error.
 std::vector<std::string> folderEntries(const std::string& folder);
+// Whether `path` names anything (symlinks followed), through error codes: a
+// path through a regular file (ENOTDIR) names nothing; a status that cannot
+// be read (ELOOP, EACCES, EIO) is Error(Io) naming it, never a filesystem_error.
+bool pathExists(const std::string& path);
+// Makes `folder` and the folders above it that are missing, through error
+// codes: a failure is Error(Io) "FOLDER: ACTION: <strerror>" with its errno.
+void createFolder(const std::string& folder, const std::string& action = "cannot create the folder");
 
 // ".tmp-HOST-PID": what a temporary file's name ends in. Stale ones are
 // those of this host whose process is gone (removeStaleTemporaries).

@@ -174,7 +174,7 @@ BuildReport buildShard(const ShardOptions& s) {
   // The same shard twice at once is refused: it would write one journal twice.
   const WorkLayout layout(s.workDir);
   const std::string journalPath = layout.shardJournal(s.shard, s.shards);
-  if (!fs::exists(layout.manifest()))
+  if (!pathExists(layout.manifest()))
     throw Error(ErrorKind::Usage, s.workDir + ": no plan here (run svodag plan first)");
   // This shard's lock first: its journal is opened (and repaired) only by
   // the one process that may append to it.
@@ -213,12 +213,12 @@ BuildReport mergePlanned(const MergePlanOptions& m) {
                          outputPath.filename().string() + ".tmp-");
   // No shard runs now (they share the lock this holds): whatever
   // temporaries are left, on any host, are stale.
-  for (const std::string& folder : {p.work->tilesFolder(), p.work->levelsFolder()}) {
-    std::error_code error;
-    for (const auto& entry : fs::directory_iterator(folder, error))
-      if (entry.path().filename().string().find(".tmp-") != std::string::npos)
-        fs::remove(entry.path(), error);
-  }
+  for (const std::string& folder : {p.work->tilesFolder(), p.work->levelsFolder()})
+    for (const std::string& path : folderEntries(folder))
+      if (fs::path(path).filename().string().find(".tmp-") != std::string::npos) {
+        std::error_code ignored;
+        fs::remove(path, ignored);
+      }
   p.options.output = m.output;
   p.options.force = m.force;
   p.options.symmetry = m.symmetry;

@@ -624,7 +624,7 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
           [&](uint64_t headerChecksum, uint64_t bytes) {
             // The command checked the output at its start; another build
             // with its own work directory may have written it since.
-            if (!c.options.force && fs::exists(c.options.output))
+            if (!c.options.force && pathExists(c.options.output))
               throw Error(ErrorKind::Usage, c.options.output +
                                                 ": exists already (written while this build ran); "
                                                 "give --force to replace it (" +

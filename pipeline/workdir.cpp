@@ -37,11 +37,8 @@ FileLock::~FileLock() {
 }
 
 std::string WorkDir::created(std::string root) {
-  for (const std::string& folder : WorkLayout(root).folders()) {
-    std::error_code error;
-    fs::create_directories(folder, error);
-    if (error) throwIoError(folder, "cannot create the work directory", error);
-  }
+  for (const std::string& folder : WorkLayout(root).folders())
+    createFolder(folder, "cannot create the work directory");
   return root;
 }
 
@@ -58,9 +55,8 @@ std::string WorkLayout::shardJournal(int shard, int shards) const {
 
 std::vector<std::string> WorkLayout::shardJournals() const {
   std::vector<std::string> out;
-  std::error_code error;
-  for (const auto& entry : fs::directory_iterator(root_, error)) {
-    const std::string name = entry.path().filename().string();
+  for (const std::string& path : folderEntries(root_)) {
+    const std::string name = fs::path(path).filename().string();
     if (name.rfind("journal.shard-", 0) != 0 || name.find(".tmp-") != std::string::npos ||
         name.ends_with(".lock"))
       continue;
@@ -70,7 +66,7 @@ std::vector<std::string> WorkLayout::shardJournals() const {
     if (of == std::string::npos || of == 0 || rest.find_first_not_of("0123456789", 0) != of ||
         rest.size() == of + 4 || rest.find_first_not_of("0123456789", of + 4) != std::string::npos)
       continue;
-    out.push_back(entry.path().string());
+    out.push_back(path);
   }
   std::sort(out.begin(), out.end());
   return out;
@@ -120,10 +116,8 @@ std::string WorkDir::foreignEntry() const {
     return name.starts_with("level-") || name.ends_with(".scratch");  // levels
   };
   for (const std::string folder : {"", "bins", "tiles", "levels"}) {
-    std::error_code error;
-    const fs::path dir = folder.empty() ? fs::path(root()) : fs::path(root()) / folder;
-    for (const auto& entry : fs::directory_iterator(dir, error)) {
-      const std::string name = entry.path().filename().string();
+    for (const std::string& path : folderEntries(folder.empty() ? root() : root() + "/" + folder)) {
+      const std::string name = fs::path(path).filename().string();
       if (!own(folder, name)) return (folder.empty() ? name : folder + "/" + name);
     }
   }
@@ -145,9 +139,8 @@ void WorkDir::removeArtifacts() const {
 }
 
 void WorkDir::clearLevels() const {
+  createFolder(levelsFolder(), "cannot create");
   std::error_code error;
-  fs::create_directories(levelsFolder(), error);
-  if (error) throwIoError(levelsFolder(), "cannot create", error);
   crashPoint("workdir-list", error);  // tests/enospc_test.sh: the listing fails as ENOSPC
   if (error) throwIoError(levelsFolder(), "cannot list", error);
   std::vector<fs::path> stale;
@@ -216,9 +209,12 @@ Journal::Journal(std::string path, bool repair) : path_(std::move(path)) {
   }
   if (good != content.size() && repair) {
     // Cut the torn tail so that appends follow the last good line.
+    crashPoint("journal-repair");  // tests/journal_repair_test.sh swaps the folder here
     std::error_code error;
     fs::resize_file(path_, good, error);
-    if (error && fs::exists(path_)) throwIoError(path_, "cannot repair the journal", error);
+    // Any failure, ENOENT too (the file went since it was read): lines
+    // appended after a torn tail would be lost to the next reader.
+    if (error) throwIoError(path_, "cannot repair the journal", error);
   }
 }
 

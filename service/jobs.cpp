@@ -174,14 +174,9 @@ int lockRoot(const std::string& root, const std::string& dir) {
   return fd;
 }
 
-// The root's folders, made and listed through error codes: std::filesystem's
-// throwing calls would escape as filesystem_error (svodag-serve's exit 70).
-void createFolder(const std::string& path) {
-  std::error_code error;
-  std::filesystem::create_directories(path, error);
-  if (error) throwIoError(path, "cannot create the folder", error);
-}
-
+// The root's folders, listed through error codes (folderEntries; they are
+// made by createFolder): std::filesystem's throwing calls would escape as
+// filesystem_error (svodag-serve's exit 70).
 std::vector<std::filesystem::path> entriesOf(const std::string& folder) {
   std::vector<std::filesystem::path> entries;
   std::error_code ignored;

@@ -32,6 +32,7 @@
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/file_io.h"
 #include "service/archive.h"
 #include "service/catalog.h"
 #include "service/child_output.h"
@@ -605,13 +606,12 @@ struct Server::State {
     };
     std::vector<Cached> cached;
     uint64_t total = 0;
-    std::error_code error;
-    for (const auto& entry : std::filesystem::directory_iterator(dir, error)) {
+    for (const std::string& path : folderEntries(dir)) {
       std::error_code e;
-      if (!entry.is_regular_file(e)) continue;
-      const uint64_t bytes = entry.file_size(e);
+      if (!std::filesystem::is_regular_file(path, e)) continue;
+      const uint64_t bytes = std::filesystem::file_size(path, e);
       if (e) continue;
-      cached.push_back({entry.last_write_time(e), bytes, entry.path().string()});
+      cached.push_back({std::filesystem::last_write_time(path, e), bytes, path});
       total += bytes;
     }
     std::sort(cached.begin(), cached.end(),
@@ -682,9 +682,7 @@ struct Server::State {
       }
       if (!cachedPreview(path)) {
         try {
-          std::error_code made;
-          std::filesystem::create_directories(dir, made);
-          if (made) throwIoError(dir, "cannot create the folder", made);
+          createFolder(dir);
           // Rendered by a child on the descriptor the catalogue opened for
           // this request (never the path, which may lead elsewhere by now),
           // which validates it again as it is read.
