@@ -427,6 +427,9 @@ paths:
         '200': {description: the build after the request, content: {application/json: {schema: {$ref: '#/components/schemas/Build'}}}}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '404': {$ref: '#/components/responses/NotFound'}
+        '507':
+          description: the cancel could not be recorded, the disk under the jobs database full; the build is as it was
+          content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}

@@ -66,15 +66,24 @@ std::string newId() {
 // The error of a failed SQLite call, with its cause told from the result
 // code (and, for an I/O error, the errno under it), never from its words.
 JobsDatabaseError databaseError(sqlite3* db, int rc, const std::string& why) {
-  using Cause = JobsDatabaseError::Cause;
   const int primary = rc & 0xff;
   const int err = sqlite3_system_errno(db);
-  const Cause cause =
-      primary == SQLITE_FULL || (primary == SQLITE_IOERR && (err == ENOSPC || err == EDQUOT))
-          ? Cause::DiskFull
-      : primary == SQLITE_BUSY || primary == SQLITE_LOCKED ? Cause::Busy
-                                                           : Cause::Other;
-  return JobsDatabaseError(cause, "jobs database: " + why);
+  // SQLITE_FULL may come with no errno (SQLite's own size check): it is the disk's.
+  const int systemError = primary == SQLITE_FULL && err != ENOSPC && err != EDQUOT ? ENOSPC
+                          : primary == SQLITE_IOERR || primary == SQLITE_FULL ||
+                                  primary == SQLITE_CANTOPEN
+                              ? err
+                              : 0;
+  return JobsDatabaseError("jobs database: " + why, systemError,
+                           primary == SQLITE_BUSY || primary == SQLITE_LOCKED);
+}
+
+// With crash point NAME in mode enospc, the write that follows fails as
+// SQLite's on a full disk does (SQLITE_FULL): tests/serve_io_test.sh.
+void diskFullPoint(sqlite3* db, const char* name) {
+  std::error_code full;
+  crashPoint(name, full);
+  if (full) throw databaseError(db, SQLITE_FULL, sqlite3_errstr(SQLITE_FULL));
 }
 
 class Statement {
@@ -260,10 +269,10 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   while (queued.step()) queue_.push_back(queued.text(0));
   try {
     execute(db_->handle, "UPDATE jobs SET state = 'queued' WHERE state = 'running';");
-  } catch (const JobsDatabaseError& e) {
+  } catch (const Error& e) {
     // A server started again on a full disk serves: those jobs stay
     // "running" in the database and are run from the queue all the same.
-    if (e.cause() != JobsDatabaseError::Cause::DiskFull) throw;
+    if (!e.diskFull()) throw;
     std::fprintf(stderr, "svodag-serve: the jobs left running stay so until they end: %s\n",
                  e.what());
   }
@@ -427,11 +436,17 @@ bool JobRunner::cancel(const std::string& id) {
   if (!job) return false;
   // Taken by a worker but not yet marked running: cancel it as running.
   const bool taken = live_.count(id) > 0;
-  if ((job->state == JobState::Queued || job->state == JobState::WaitingForDisk) && !taken) {
-    std::erase(queue_, id);
-    std::erase_if(waitingForDisk_, [&](const WaitingForDisk& w) { return w.id == id; });
+  // Recorded waiting (under this lock): no build runs, even while its
+  // worker still ends (that cancel was lost).
+  const bool waiting = std::any_of(waitingForDisk_.begin(), waitingForDisk_.end(),
+                                   [&](const WaitingForDisk& w) { return w.id == id; });
+  if ((job->state == JobState::Queued && !taken) || waiting) {
+    diskFullPoint(db_->handle, "job-cancel-record");
     Statement update(db_->handle, "UPDATE jobs SET state = 'cancelled', finished = ? WHERE id = ?");
     update.bind(1, now()).bind(2, id).step();
+    // Out of the queues once recorded: a cancel that cannot be (a full disk) changes nothing.
+    std::erase(queue_, id);
+    std::erase_if(waitingForDisk_, [&](const WaitingForDisk& w) { return w.id == id; });
     removeUpload(job->request);
     removeWork(id);
   } else if (job->state == JobState::Running || taken) {
@@ -560,27 +575,39 @@ void JobRunner::run(const std::string& id) {
   std::optional<JobStatus> job = status(id);
   // Running: left so by a server that died, on a disk too full to say queued.
   if (!job || (job->state != JobState::Queued && job->state != JobState::Running)) return;
+  try {
+    runLoaded(id, *job);
+  } catch (const Error& e) {
+    // The server's own calls for the job that meet a full disk (by the
+    // errno, the jobs database's too): it waits, as a build's exit 5 does.
+    if (!e.diskFull()) throw;
+    waitForDisk(id, job->request, e.what());
+  }
+}
+
+void JobRunner::runLoaded(const std::string& id, const JobStatus& job) {
   bool cancelledEarly = false;
   {
     std::lock_guard lock(mutex_);
     cancelledEarly = live_[id].cancelRequested;
   }
   if (cancelledEarly)
-    return finish(id, job->request, JobState::Cancelled, "");  // between the queue and here
+    return finish(id, job.request, JobState::Cancelled, "");  // between the queue and here
   const std::string output = config_.root + "/" + id + ".svdag";
   const double started = now();
   // A build that finished while the previous server died before it could
   // say so: its output is whole (renamed into place), the job is done.
   std::error_code looked;
   const bool built = std::filesystem::exists(output, looked);
-  if (looked) throwIoError(output, "cannot read its status", looked);  // the job fails, saying so
+  crashPoint("job-output-status", looked);  // tests/serve_io_test.sh: a full disk here
+  if (looked) throwIoError(output, "cannot read its status", looked);  // fails, or waits (run)
   if (!built) {
     try {
       setState(id, JobState::Running, "");
-    } catch (const JobsDatabaseError& e) {
+    } catch (const Error& e) {
       // Only the start is not recorded: the build runs, and meets the full
       // disk itself (it waits for disk); its end is recorded once there is room.
-      if (e.cause() != JobsDatabaseError::Cause::DiskFull) throw;
+      if (!e.diskFull()) throw;
       std::fprintf(stderr, "svodag-serve: job %s: its start is not recorded: %s\n", id.c_str(),
                    e.what());
     }
@@ -590,7 +617,7 @@ void JobRunner::run(const std::string& id) {
     // The work directory is locked by a build of a server that just died
     // until the kernel has reaped it: try again for a while.
     for (int attempt = 0;; ++attempt) {
-      exec(id, *job, error, exitCode, shortOfDisk, cancelled);
+      exec(id, job, error, exitCode, shortOfDisk, cancelled);
       if (cancelled || exitCode != int(ErrorKind::Busy) || attempt >= 20) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
@@ -599,14 +626,14 @@ void JobRunner::run(const std::string& id) {
       if (stopping_) return;  // killed with the server: it stays "running" and resumes
     }
     // A build that finished before the cancel reached it is done.
-    if (cancelled && exitCode != 0) return finish(id, job->request, JobState::Cancelled, "");
-    if (shortOfDisk) return waitForDisk(id, job->request, error);
+    if (cancelled && exitCode != 0) return finish(id, job.request, JobState::Cancelled, "");
+    if (shortOfDisk) return waitForDisk(id, job.request, error);
     if (exitCode != 0)
       return finish(
-          id, job->request, JobState::Failed,
+          id, job.request, JobState::Failed,
           error.empty() ? "the build exited with code " + std::to_string(exitCode) : error);
   }
-  finish(id, job->request, JobState::Done, "");
+  finish(id, job.request, JobState::Done, "");
   std::lock_guard lock(mutex_);
   const double seconds = now() - started;
   for (size_t b = 0; b < durations_.bounds.size(); ++b)

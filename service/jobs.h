@@ -34,19 +34,19 @@ namespace svodag::service {
 enum class JobState { Queued, Running, Done, Failed, Cancelled, WaitingForDisk };
 std::string jobStateName(JobState s);
 
-// A read or write of the jobs database that failed, with the cause a client
-// is answered by: a full disk (SQLITE_FULL, or an I/O error with ENOSPC or
-// EDQUOT) is 507, the database held by another connection (SQLITE_BUSY,
-// SQLITE_LOCKED) 503, anything else (read-only, corrupt) 500.
+// A read or write of the jobs database that failed. A full disk under it
+// (SQLITE_FULL, or an I/O error with ENOSPC or EDQUOT) is its Error's errno,
+// as for any other file call (diskFull(): 507, or the job waits for disk);
+// the database held by another connection (SQLITE_BUSY, SQLITE_LOCKED) is
+// busy() (503); anything else (read-only, corrupt) is 500.
 class JobsDatabaseError : public Error {
  public:
-  enum class Cause { DiskFull, Busy, Other };
-  JobsDatabaseError(Cause cause, const std::string& message)
-      : Error(ErrorKind::Io, message), cause_(cause) {}
-  Cause cause() const { return cause_; }
+  JobsDatabaseError(const std::string& message, int systemError, bool busy)
+      : Error(ErrorKind::Io, message, systemError), busy_(busy) {}
+  bool busy() const { return busy_; }
 
  private:
-  Cause cause_;
+  bool busy_;
 };
 
 // Whether a build's exit status and the last line it wrote on stderr
@@ -170,6 +170,7 @@ class JobRunner {
   void watchDisk();
   std::optional<uint64_t> freeBytes();  // the root's file system, for this user
   void run(const std::string& id);
+  void runLoaded(const std::string& id, const JobStatus& job);  // run's body
   void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
             bool& shortOfDisk, bool& cancelled);
   // WaitingForDisk also joins waitingForDisk_ with freeAtFailure, under the

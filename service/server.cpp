@@ -48,6 +48,14 @@ namespace {
 
 using Json = nlohmann::json;
 
+// What an exception no route answered itself is: 507 for a full disk (told
+// by its errno, the jobs database's too), 500 for anything else.
+unsigned statusOf(const std::exception& e) {
+  const auto* error = dynamic_cast<const Error*>(&e);
+  return error && error->diskFull() ? MHD_HTTP_INSUFFICIENT_STORAGE
+                                    : MHD_HTTP_INTERNAL_SERVER_ERROR;
+}
+
 // Unix seconds as UTC text in a strftime format.
 std::string utc(double unixSeconds, const char* format) {
   const time_t t = time_t(unixSeconds);
@@ -707,14 +715,18 @@ struct Server::State {
                 outcome.diskFull ? MHD_HTTP_INSUFFICIENT_STORAGE : MHD_HTTP_INTERNAL_SERVER_ERROR,
                 "preview: " + outcome.message);
           std::error_code renamed;
-          std::filesystem::rename(rendering, path, renamed);
-          if (renamed) throwIoError(rendering, "cannot rename to " + path, renamed);
+          crashPoint("preview-rename", renamed);  // tests/serve_io_test.sh: a full disk here
+          if (!renamed) std::filesystem::rename(rendering, path, renamed);
+          if (renamed) {
+            std::error_code ignored;
+            std::filesystem::remove(rendering, ignored);  // nothing is cached
+            throwIoError(rendering, "cannot rename to " + path, renamed);
+          }
           previewRays += outcome.rays;
           previewSteps += outcome.steps;
           prunePreviews(dir, path);
         } catch (const std::exception& e) {
-          return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR,
-                           std::string("preview: ") + e.what());
+          return sendError(c, req, statusOf(e), std::string("preview: ") + e.what());
         }
       }
     }
@@ -919,17 +931,15 @@ struct Server::State {
       // The job's record failed: its upload goes with the answer, whose
       // status says by what (a full disk, a database another process holds).
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
-      using Cause = JobsDatabaseError::Cause;
       const auto* database = dynamic_cast<const JobsDatabaseError*>(&e);
-      const Cause cause = database ? database->cause() : Cause::Other;
-      if (cause == Cause::DiskFull)
+      if (database && e.diskFull())
         return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
                          std::string("cannot record the job: the disk is full: ") + e.what());
       // Any other call of the submission that met a full disk (by its errno).
       if (e.diskFull())
         return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
                          std::string("cannot take the build: ") + e.what());
-      if (cause == Cause::Busy)
+      if (database && database->busy())
         return sendError(c, req, MHD_HTTP_SERVICE_UNAVAILABLE,
                          std::string("cannot record the job: another process holds the jobs "
                                      "database; try again later: ") +
@@ -1202,7 +1212,7 @@ struct Server::State {
     try {
       return self->handle(c, url, m, *req);
     } catch (const std::exception& e) {
-      return self->sendError(c, *req, MHD_HTTP_INTERNAL_SERVER_ERROR, e.what());
+      return self->sendError(c, *req, statusOf(e), e.what());
     }
   }
 
