@@ -7,8 +7,11 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <vector>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 
 namespace svodag {
 namespace {
@@ -126,6 +129,25 @@ TEST_F(WorkDirTest, AJournalThatCannotBeReadIsAnErrorNamingIt) {
     EXPECT_EQ(e.systemError(), ENOTDIR);
     EXPECT_EQ(std::string(e.what()), below + ": cannot open for reading: Not a directory");
   }
+}
+
+// A folder that cannot be listed is an error naming it (the listings read
+// such a folder as empty); a folder not made yet holds no temporaries.
+TEST_F(WorkDirTest, AFolderThatCannotBeListedIsAnErrorNamingIt) {
+  fs::create_directories(root_);
+  const std::string file = root_ + "/file";
+  std::ofstream(file) << "";
+  for (const auto& list : std::vector<std::function<void()>>{
+           [&] { WorkLayout(file).shardJournals(); }, [&] { removeStaleTemporaries(file); }}) {
+    try {
+      list();
+      FAIL() << "a regular file was listed as an empty folder";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.systemError(), ENOTDIR);
+      EXPECT_EQ(std::string(e.what()), file + ": cannot list: Not a directory");
+    }
+  }
+  EXPECT_EQ(removeStaleTemporaries(root_ + "/not-yet"), 0);
 }
 
 }  // namespace
