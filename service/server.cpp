@@ -142,15 +142,6 @@ struct RenderOutcome {
   uint64_t rays = 0, steps = 0;  // Done: what it traced
 };
 
-// Whether a preview is cached: a path that cannot be looked at is an
-// Error(Io) naming it (the request's 500), never a filesystem_error.
-bool cachedPreview(const std::string& path) {
-  std::error_code error;
-  const bool exists = std::filesystem::exists(path, error);
-  if (error) throwIoError(path, "cannot read its status", error);
-  return exists;
-}
-
 // Renders the preview of `dag` into `output` in a child process on the
 // descriptor the catalogue validated (inherited as descriptor 3), so that a
 // DAG rewritten under the trace, or any fault of the render, ends the child
@@ -679,7 +670,8 @@ struct Server::State {
                   azimuth, elevation);
     const std::string dir = config.root + "/.svodag-serve/previews";
     const std::string path = dir + "/" + name;
-    if (!cachedPreview(path)) {
+    // Cached? A path that cannot be looked at is the request's error naming it.
+    if (!pathExists(path)) {
       // One render at a time, and never on every HTTP thread: a second one
       // is told to come back.
       std::unique_lock lock(previewMutex, std::try_to_lock);
@@ -688,7 +680,7 @@ struct Server::State {
                          "another preview is being rendered; try again in a second",
                          {{"Retry-After", "1"}});
       }
-      if (!cachedPreview(path)) {
+      if (!pathExists(path)) {
         try {
           createFolder(dir);
           // Rendered by a child on the descriptor the catalogue opened for
