@@ -134,7 +134,7 @@ void WorkDir::removeArtifacts() const {
     fs::remove_all(folder, error);
     crashPoint("workdir-remove", error);
     if (error) throwIoError(folder, "cannot remove", error);
-    fs::create_directories(folder, error);
+    createFolder(folder, "cannot create");  // unchecked, it failed later at a write
   }
 }
 
