@@ -98,7 +98,8 @@ std::vector<std::string> folderEntries(const std::string& folder);
 bool pathExists(const std::string& path);
 // Makes `folder` and the folders above it that are missing, through error
 // codes: a failure is Error(Io) "FOLDER: ACTION: <strerror>" with its errno.
-void createFolder(const std::string& folder, const std::string& action = "cannot create the folder");
+void createFolder(const std::string& folder,
+                  const std::string& action = "cannot create the folder");
 
 // ".tmp-HOST-PID": what a temporary file's name ends in. Stale ones are
 // those of this host whose process is gone (removeStaleTemporaries).
