@@ -4,7 +4,7 @@
 # svodag-render (render: OpenImageIO) in its place for the others, so that
 # a build never loads those libraries and what they bring (docs/memory.md).
 add_library(svodag_commands STATIC commands.cpp)
-target_link_libraries(svodag_commands PUBLIC svodag::core CLI11::CLI11)
+target_link_libraries(svodag_commands PUBLIC svodag::core svodag::formats CLI11::CLI11)
 
 add_executable(svodag svodag.cpp)
 target_link_libraries(svodag PRIVATE svodag_commands svodag::pipeline svodag::formats CLI11::CLI11 nlohmann_json::nlohmann_json)

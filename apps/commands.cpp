@@ -12,6 +12,7 @@
 #include <new>
 
 #include "core/error.h"
+#include "formats/file_io.h"
 
 namespace svodag {
 
@@ -169,13 +170,18 @@ int reportFailure() {
 
 void refuseDirectory(const std::string& path) {
   // Found before the work, not by the rename at its end.
-  if (std::filesystem::is_directory(path))
+  // Through error codes: a path through a symlink loop is an error naming it.
+  std::error_code error;
+  const bool directory = std::filesystem::is_directory(path, error);
+  if (error && systemErrorOf(error) != ENOENT && systemErrorOf(error) != ENOTDIR)
+    throwIoError(path, "cannot read its status", error);
+  if (directory)
     throw Error(ErrorKind::Usage, path + ": is a directory; give the path of the file to write");
 }
 
 void refuseToReplace(const std::string& path, bool force) {
   refuseDirectory(path);
-  if (!force && std::filesystem::exists(path))
+  if (!force && pathExists(path))
     throw Error(ErrorKind::Usage, path + ": exists already; give --force to replace it");
 }
 

@@ -152,7 +152,7 @@ int runBuild(const BuildOptions& build) {
   // its rerun gets past this; one killed after the rename, before it
   // cleaned up, finds its output finished.
   refuseDirectory(build.output);
-  if (!build.force && std::filesystem::exists(build.output)) {
+  if (!build.force && pathExists(build.output)) {
     if (const std::optional<BuildReport> r = finishWrittenBuild(build)) {
       for (const std::string& skipped : r->skippedInputs)
         std::fprintf(stderr, "svodag: left out: %s\n", skipped.c_str());

@@ -214,4 +214,10 @@ for bad in "--lod nan" "--lod -1" "--lod inf" "--azimuth nan" "--azimuth 1e9" "-
 done
 [ ! -e "$work/r.png" ] || fail "a refused render wrote its picture"
 
+# An output path through a symlink loop: an error naming it, not the
+# filesystem_error of a throwing status check (exit 70 before).
+ln -s loop "$work/loop"
+expect 5 "loop/x.svdag: cannot read its status: Too many levels of symbolic links" build "$work/cube.obj" -o "$work/loop/x.svdag" --depth 5
+expect 5 "loop/x.png: cannot read its status" render "$work/r.svdag" -o "$work/loop/x.png"
+
 echo "cli_attack_test: ok"
