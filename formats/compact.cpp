@@ -29,8 +29,9 @@ int bitsFor(uint64_t value) { return std::max(1, 64 - std::countl_zero(value)); 
 
 // The three widths (layout 1: two, the third 0), in bits, that make a
 // level's references smallest, given how many references need 1..64 bits;
-// ties go to the lexicographically least.
-std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int layout) {
+// ties go to the lexicographically least. `bits`: what the references take.
+std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int layout,
+                                    uint64_t& bits) {
   std::array<uint64_t, 65> atMost{};  // references needing at most b bits
   int widest = 1;
   for (int b = 1; b <= 64; ++b) {
@@ -48,6 +49,7 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int
           best = {uint8_t(w1), uint8_t(w2), 0};
         }
       }
+    bits = bestCost;
     return best;
   }
   for (int w1 = 1; w1 <= 62; ++w1)
@@ -60,6 +62,7 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int
           best = {uint8_t(w1), uint8_t(w2), uint8_t(w3)};
         }
       }
+  bits = bestCost;
   return best;
 }
 
@@ -103,10 +106,11 @@ class BitWriter {
 // references; `places[s]`, `transforms[s]`: the s-th child's. In layout 1 a
 // child whose position is the end of the earlier sibling's child furthest
 // into the level below gets code 3 and only its transform's bits.
-void appendNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
-                SymmetryGroup group, uint8_t mask, const uint64_t* places,
-                const uint8_t* transforms, int layout) {
+void appendNode(std::vector<uint8_t>& bytes, const CompactCoding& coding, SymmetryGroup group,
+                uint8_t mask, const uint64_t* places, const uint8_t* transforms) {
   const int tbits = transformBits(group);
+  const std::array<uint8_t, 3>& widths = coding.widths;
+  const int layout = coding.layout;
   uint32_t header = 0;
   std::array<int, 8> codes{};
   std::array<uint64_t, 8> values{};
@@ -151,7 +155,7 @@ struct ParsedNode {
   std::array<SymChild, 8> kids{};  // child index in the level below's stored order
 };
 
-// Layout 1: the nodes of level l + 1 referenced once, in stored order, must
+// Outside layout 0: the nodes of level l + 1 referenced once, in stored order, must
 // follow their parents' canonical order, then octant. `parsed`: level l's
 // nodes in stored order; `canonicalOf`: their canonical indices; `starts`:
 // level l + 1's node offsets (empty: the leaves).
@@ -174,7 +178,7 @@ void checkOnceOrder(const std::string& name, int l, int levels,
       fail(name, l + 1, levels,
            (starts.empty() ? "leaf " + std::to_string(j)
                            : "node at byte " + std::to_string(starts[j])) +
-               ": referenced once, but stored out of its parent's order (layout 1)");
+               ": referenced once, but stored out of its parent's order (layouts 1 and 2)");
     first = false;
     last = parent[j];
   }
@@ -190,20 +194,35 @@ uint64_t CompactLevels::bytes() const {
 
 int compactReferenceBits(uint64_t value) { return bitsFor(value); }
 
-std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing, int layout) {
-  return chooseWidths(needing, layout);
+CompactCoding compactLevelCoding(const std::array<uint64_t, 65>& all,
+                                 const std::array<uint64_t, 65>& stored, SymmetryGroup group,
+                                 int layout) {
+  uint64_t widthsBits = 0, followsBits = 0;
+  const std::array<uint8_t, 3> widths = chooseWidths(all, compact::kLayoutWidths, widthsBits);
+  if (layout == compact::kLayoutWidths || layout == compact::kLayoutWidthsInParentOrder)
+    return {layout, widths};
+  const std::array<uint8_t, 3> follows =
+      chooseWidths(stored, compact::kLayoutFollows, followsBits);
+  if (layout == compact::kLayoutFollows) return {layout, follows};
+  // A child that follows keeps its transform's bits.
+  uint64_t followers = 0;
+  for (int b = 1; b <= 64; ++b) followers += all[size_t(b)] - stored[size_t(b)];
+  followsBits += followers * uint64_t(transformBits(group));
+  if (followsBits <= widthsBits) return {compact::kLayoutFollows, follows};
+  return {compact::kLayoutWidthsInParentOrder, widths};
 }
 
-std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
-                                        uint8_t rootTransform, int layout) {
-  return {widths[0],     widths[1],       widths[2], uint8_t(groupSize(group)),
-          rootTransform, uint8_t(layout), 0,         0};
+std::vector<uint8_t> compactLevelPrefix(const CompactCoding& coding, SymmetryGroup group,
+                                        uint8_t rootTransform) {
+  const std::array<uint8_t, 3>& w = coding.widths;
+  return {w[0], w[1], w[2], uint8_t(groupSize(group)), rootTransform, uint8_t(coding.layout),
+          0,    0};
 }
 
-void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
+void appendCompactNode(std::vector<uint8_t>& bytes, const CompactCoding& coding,
                        SymmetryGroup group, uint8_t mask, const uint64_t* places,
-                       const uint8_t* transforms, int layout) {
-  appendNode(bytes, widths, group, mask, places, transforms, layout);
+                       const uint8_t* transforms) {
+  appendNode(bytes, coding, group, mask, places, transforms);
 }
 
 std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
@@ -223,7 +242,7 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, 
     for (size_t i = 1; i < start.size(); ++i) start[i] += start[i - 1];
     for (uint32_t i = 0; i < nodes; ++i) order[start[size_t(most - count[i])]++] = i;
   }
-  if (layout != compact::kLayoutFollows) return order;
+  if (!compact::onceInParentOrder(layout)) return order;
   // The run referenced once, in its parents' canonical order, then octant.
   size_t once = 0;
   while (once < order.size() && count[order[once]] > 1) ++once;
@@ -245,7 +264,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   // looked up at random: the loops ask for what they read a few steps ahead
   // (clamped, not branched on: GCC drops a prefetch under a condition).
   constexpr size_t kAhead = 16;
-  std::array<uint64_t, 65> needing{};
+  std::array<uint64_t, 65> all{}, stored{};  // references needing 1..64 bits; of them not following
   const uint64_t nodeCount = level.nodeCount();
   for (uint64_t i = 0; i < nodeCount; ++i) {
     const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
@@ -254,14 +273,16 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       __builtin_prefetch(
           &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
       places[s] = placeOf[level.children[first + s].node];
-      if (!compactChildFollows(layout, places.data(), int(s)))
-        ++needing[bitsFor(compact::placePosition(places[s]) << tbits |
-                          level.children[first + s].transform)];
+      const int bits = bitsFor(compact::placePosition(places[s]) << tbits |
+                               level.children[first + s].transform);
+      ++all[size_t(bits)];
+      if (!compactChildFollows(compact::kLayoutFollows, places.data(), int(s)))
+        ++stored[size_t(bits)];
     }
   }
-  const std::array<uint8_t, 3> widths = chooseWidths(needing, layout);
+  const CompactCoding coding = compactLevelCoding(all, stored, group, layout);
 
-  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform, layout);
+  std::vector<uint8_t> bytes = compactLevelPrefix(coding, group, rootTransform);
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (size_t k = 0; k < order.size(); ++k) {
@@ -284,7 +305,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       transforms[s] = level.children[c].transform;
     }
     const uint64_t at = written + bytes.size();
-    appendNode(bytes, widths, group, level.masks[i], places.data(), transforms.data(), layout);
+    appendNode(bytes, coding, group, level.masks[i], places.data(), transforms.data());
     offsetOf[i] = compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at);
     if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
       write(bytes);
@@ -342,10 +363,14 @@ void CompactStructure::fail(int level, const std::string& fault) const {
 void CompactStructure::checkPrefix(int level, std::span<const uint8_t> bytes) {
   if (bytes.size() < compact::kLevelPrefixBytes) fail(level, "shorter than its 8-byte prefix");
   const int layout = bytes[compact::kLayoutByte];
-  if (layout != compact::kLayoutWidths && layout != compact::kLayoutFollows)
-    fail(level, "layout " + std::to_string(layout) + " is unknown (0 or 1)");
+  if (layout != compact::kLayoutWidths && layout != compact::kLayoutFollows &&
+      layout != compact::kLayoutWidthsInParentOrder)
+    fail(level, "layout " + std::to_string(layout) + " is unknown (0, 1 or 2)");
   if (level == 0) layout_ = layout;
-  if (layout != layout_) fail(level, "layout differs from the root level's");
+  // Layout 0's once-runs are in canonical order, the others' in parent order: never mixed.
+  if ((layout == compact::kLayoutWidths) != (layout_ == compact::kLayoutWidths))
+    fail(level, "layout " + std::to_string(layout) + " beside the root level's layout " +
+                    std::to_string(layout_) + " (layout 0 stands on every level or on none)");
   const bool widthsOk = layout == compact::kLayoutFollows
                             ? 1 <= bytes[0] && bytes[0] < bytes[1] &&
                                   bytes[1] <= compact::kMaxReferenceBits && bytes[2] == 0
@@ -409,7 +434,7 @@ void CompactStructure::checkReferences(int level, std::span<const uint8_t> bytes
                                        std::span<const uint8_t> above, uint64_t leaves) const {
   const bool childIsLeaf = level + 2 == depth_;
   const int transformBitCount = transformBits(SymmetryGroup(group_));
-  const bool follows = layout_ == compact::kLayoutFollows;
+  const bool follows = above[compact::kLayoutByte] == compact::kLayoutFollows;
   walkCompactNodes(
       above, [&](uint64_t, const char*) {}, [](uint64_t) {},
       [&](uint64_t at, uint64_t value, int octant, int code) {
@@ -469,12 +494,17 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
   const auto unchecked = [&](uint64_t, const char*) {
     throw Error(ErrorKind::Internal, name + ": compact levels decoded before they were checked");
   };
-  const int layout = levels[0][compact::kLayoutByte];
-  const bool follows = layout == compact::kLayoutFollows;
+  // The file's layouts: 0 or 1 on every level (written before layout 2), or chosen per level.
+  int layout = levels[0][compact::kLayoutByte];
+  for (int l = 0; l + 1 < count; ++l)
+    if (levels[size_t(l)][compact::kLayoutByte] != layout ||
+        layout == compact::kLayoutWidthsInParentOrder)
+      layout = compact::kLayoutPerLevel;
   std::vector<std::vector<ParsedNode>> parsed(count - 1);
   std::vector<std::vector<uint64_t>> starts(count - 1);  // each level's node offsets, ascending
   for (int l = count - 2; l >= 0; --l) {
     const CompactLevelView view(levels[l]);
+    const bool follows = view.follows();
     const std::vector<uint64_t>& startsBelow = l + 2 == count ? starts[0] : starts[l + 1];
     int slot = 0;
     uint64_t node = 0, furthest = 0;  // the node's offset; its children's last stored index
@@ -539,7 +569,7 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
     const size_t belowCount = canonicalOf.size();
     canonicalOf.assign(keys.size(), 0);
     for (size_t k = 0; k < byKey.size(); ++k) canonicalOf[byKey[k]] = uint32_t(k);
-    if (follows)
+    if (compact::onceInParentOrder(layout))
       checkOnceOrder(name, l, count, parsed[l], canonicalOf, belowCount,
                      l + 2 == count ? std::vector<uint64_t>() : starts[l + 1]);
     for (size_t k = 0; k < byKey.size(); ++k) {
@@ -555,12 +585,20 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
 
   // What is left is the layout: the order of the nodes, the widths and the
   // codes. It is canonical exactly when the writer gives the same bytes.
+  // From the leaves up: the first level that differs has the canonical levels below it.
   const CompactLevels again = encodeCompact(dag, layout);
-  for (int l = 0; l < count; ++l) {
+  for (int l = count - 1; l >= 0; --l) {
     const std::span<const uint8_t> bytes = levels[l];
     const std::vector<uint8_t>& expected = again.levels[l];
     const auto [mine, theirs] =
         std::mismatch(bytes.begin(), bytes.end(), expected.begin(), expected.end());
+    // The layout byte decides the widths before it: named first.
+    const size_t at = compact::kLayoutByte;
+    if (l + 1 < count && bytes[at] != expected[at])
+      fail(name, l, count,
+           "byte 5: layout " + std::to_string(bytes[at]) + ", but layout " +
+               std::to_string(expected[at]) +
+               " takes fewer reference bits (the canonical choice; ties go to 1)");
     if (mine != bytes.end() || theirs != expected.end())
       fail(name, l, count,
            "byte " + std::to_string(mine - bytes.begin()) +

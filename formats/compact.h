@@ -23,9 +23,18 @@ namespace compact {
 inline constexpr uint64_t kLevelPrefixBytes = 8;  // widths, group, root transform, layout, zeros
 inline constexpr int kMaxReferenceBits = 64;
 inline constexpr int kLayoutByte = 5;  // of the prefix
-// Layout 0: three widths (files written before layout 1). Layout 1: two
-// widths and code 3 "follows" (docs/format.md, section 14), what the writer writes.
-inline constexpr int kLayoutWidths = 0, kLayoutFollows = 1, kLayout = kLayoutFollows;
+// A level's layout byte (docs/format.md, section 14). Layout 0: three
+// widths (files written before layout 1, on every level). Layout 1: two
+// widths and code 3 "follows". Layout 2: three widths, as 0, in a file whose
+// once-referenced runs are in parent order (as under 1).
+inline constexpr int kLayoutWidths = 0, kLayoutFollows = 1, kLayoutWidthsInParentOrder = 2;
+// What an encoder writes (the `layout` arguments below): 0 or 1 on every
+// level (the files written before layout 2), 2 on every level (not
+// canonical: tests), or per level the one of 1 and 2 whose references take
+// fewer bits (ties: 1): the writer's.
+inline constexpr int kLayoutPerLevel = 3, kLayout = kLayoutPerLevel;
+// Whether the once-referenced run of each level is in its parents' order.
+inline bool onceInParentOrder(int layout) { return layout != kLayoutWidths; }
 // A node's place as the encoder hands it to the level above: its position
 // (leaf index or byte offset) and, from bit 56, its size (1 for a leaf, its
 // bytes for an interior node): a child follows its sibling when its position
@@ -186,13 +195,13 @@ std::vector<CompactLevelView> compactLevelViews(
     const std::vector<std::span<const uint8_t>>& levels);
 
 // Deterministic: the same SymDag gives the same bytes. `layout`: the
-// writer's (1), or 0 for the bytes of files written before layout 1.
+// writer's (per level), or 0 or 1 for the bytes of files written before.
 CompactLevels encodeCompact(const SymDag& dag, int layout = compact::kLayout);
 
 // encodeCompact one level at a time (the out-of-core build, bottom up, one
 // level behind the reduction). The stored order of a level below the root:
 // its `nodes` by the number of references `above` makes to each, most
-// first, ties by canonical index; in layout 1 the run referenced once by
+// first, ties by canonical index; outside layout 0 the run referenced once by
 // the parent's canonical index, then octant (`aboveByRank`: canonical index
 // of above -> its node in `above`; empty: above is in canonical order).
 std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above,
@@ -214,8 +223,19 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
 // many values that do not follow need 1..64 bits; the level's prefix; one
 // node appended, `places` its children's in octant order (compact::place).
 int compactReferenceBits(uint64_t value);
+// A level's layout byte and widths under the file's `layout`: `all`, how
+// many of its references need 1..64 bits; `stored`, how many of those that
+// do not follow (compactChildFollows under layout 1) do.
+struct CompactCoding {
+  int layout = compact::kLayoutWidths;
+  std::array<uint8_t, 3> widths{};
+};
+CompactCoding compactLevelCoding(const std::array<uint64_t, 65>& all,
+                                 const std::array<uint64_t, 65>& stored, SymmetryGroup group,
+                                 int layout = compact::kLayout);
 // Whether child s of a node (its children's places in octant order)
-// follows: its position is the end of the earlier child furthest into the level below.
+// follows: its position is the end of the earlier child furthest into the
+// level below. `layout`: the level's layout byte.
 inline bool compactChildFollows(int layout, const uint64_t* places, int s) {
   if (layout != compact::kLayoutFollows || s == 0) return false;
   int furthest = 0;
@@ -223,13 +243,11 @@ inline bool compactChildFollows(int layout, const uint64_t* places, int s) {
     if (compact::placePosition(places[k]) > compact::placePosition(places[furthest])) furthest = k;
   return compact::placePosition(places[s]) == compact::placeEnd(places[furthest]);
 }
-std::array<uint8_t, 3> compactReferenceWidths(const std::array<uint64_t, 65>& needing,
-                                              int layout = compact::kLayout);
-std::vector<uint8_t> compactLevelPrefix(const std::array<uint8_t, 3>& widths, SymmetryGroup group,
-                                        uint8_t rootTransform, int layout = compact::kLayout);
-void appendCompactNode(std::vector<uint8_t>& bytes, const std::array<uint8_t, 3>& widths,
+std::vector<uint8_t> compactLevelPrefix(const CompactCoding& coding, SymmetryGroup group,
+                                        uint8_t rootTransform);
+void appendCompactNode(std::vector<uint8_t>& bytes, const CompactCoding& coding,
                        SymmetryGroup group, uint8_t mask, const uint64_t* places,
-                       const uint8_t* transforms, int layout = compact::kLayout);
+                       const uint8_t* transforms);
 
 // The one owner of the compact levels' structure (section 14), checked
 // root first, one level at a time, as SvdagPrefix reads a file's prefix:

@@ -179,7 +179,9 @@ TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
 TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
   const Dag dag = randomDag(6, 3);
   const uint64_t voxels = countTree(dag.view()).voxels;
-  const CompactLevels good = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Reflections));
+  // Layout 1 on every level (valid: the files written before layout 2), so levels 1 and 2 follow.
+  const CompactLevels good = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Reflections),
+                                           compact::kLayoutFollows);
   const size_t level1Nodes = good.levels[1].size() - compact::kLevelPrefixBytes;
   const uint64_t leaves = good.nodes.back();
   const auto faultOf = [&](const CompactLevels& bad) {
@@ -209,10 +211,20 @@ TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
             "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
                 std::to_string(good.levels[1][1]) +
                 ", 30 are not two increasing within 1..64 bits and a 0 (layout 1)");
-  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 2; }),
-            "test.svdag: level 1: layout 2 is unknown (0 or 1)");
+  EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 3; }),
+            "test.svdag: level 1: layout 3 is unknown (0, 1 or 2)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][5] = 0; }),
-            "test.svdag: level 2: layout differs from the root level's");
+            "test.svdag: level 2: layout 0 beside the root level's layout 1 (layout 0 stands on "
+            "every level or on none)");
+  {
+    // Layout 2 beside layout 0: both code three widths, but their once-runs' orders differ.
+    CompactLevels zero = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Reflections),
+                                       compact::kLayoutWidths);
+    zero.levels[2][5] = compact::kLayoutWidthsInParentOrder;
+    EXPECT_EQ(faultOf(zero),
+              "test.svdag: level 2: layout 2 beside the root level's layout 0 (layout 0 stands "
+              "on every level or on none)");
+  }
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][8] |= 3; }),  // node 0's octant 0: 3
             "test.svdag: level 1: node at byte 0: its first child follows (code 3), but follows "
             "no sibling");

@@ -24,13 +24,20 @@ std::vector<std::span<const uint8_t>> spansOf(const CompactLevels& c) {
 }
 
 // plain -> reduced -> bytes -> parsed -> plain, each step checked.
-// Both layouts: the writer's (1) and that of files written before it (0).
+// Every layout: the writer's (1 or 2 per level) and those of the files
+// written before it (0 or 1 on every level).
 void expectRoundTrip(const Dag& dag, SymmetryGroup g, const std::string& what) {
   const SymDag sym = symmetricDagOf(dag.view(), g);
-  for (int layout : {compact::kLayoutWidths, compact::kLayoutFollows}) {
+  for (int layout : {compact::kLayoutWidths, compact::kLayoutFollows, compact::kLayoutPerLevel}) {
     const CompactLevels bytes = encodeCompact(sym, layout);
     EXPECT_EQ(encodeCompact(sym, layout).levels, bytes.levels) << what << ": deterministic";
-    EXPECT_EQ(bytes.levels[0][compact::kLayoutByte], layout);
+    for (size_t l = 0; l + 1 < bytes.levels.size(); ++l) {
+      const int got = bytes.levels[l][compact::kLayoutByte];
+      if (layout == compact::kLayoutPerLevel)
+        EXPECT_TRUE(got == compact::kLayoutFollows || got == compact::kLayoutWidthsInParentOrder);
+      else
+        EXPECT_EQ(got, layout);
+    }
     const SymDag parsed = parseCompact(dag.depth, spansOf(bytes), bytes.nodes, what);
     EXPECT_EQ(parsed, sym) << what;
     EXPECT_EQ(plainDagOf(parsed), dag) << what;
@@ -198,7 +205,8 @@ TEST(Compact, ReferencesUseTheShortestWidth) {
   // the level above are the shortest code.
   const SymDag sym = symmetricDagOf(
       reduceToDag(buildSvo(testing::randomSurfaceVoxels(9, 2))).view(), SymmetryGroup::Full);
-  const CompactLevels c = encodeCompact(sym), old = encodeCompact(sym, compact::kLayoutWidths);
+  const CompactLevels c = encodeCompact(sym, compact::kLayoutFollows),
+                      old = encodeCompact(sym, compact::kLayoutWidths);
   for (size_t l = 0; l + 1 < c.levels.size(); ++l) {
     const auto& bytes = c.levels[l];
     EXPECT_LT(bytes[0], bytes[1]);
@@ -222,7 +230,7 @@ TEST(Compact, FollowsStandsExactlyWhereTheChildIsTheNextNode) {
     for (uint64_t seed = 1; seed <= 3; ++seed) {
       const SymDag sym =
           symmetricDagOf(reduceToDag(buildSvo(testing::randomSurfaceVoxels(7, seed))).view(), g);
-      const CompactLevels c = encodeCompact(sym);
+      const CompactLevels c = encodeCompact(sym, compact::kLayoutFollows);
       const auto levels = spansOf(c);
       const std::vector<CompactLevelView> views = compactLevelViews(levels);
       const int tbits = transformBits(g);
@@ -277,7 +285,7 @@ TEST(Compact, FollowsStandsExactlyWhereTheChildIsTheNextNode) {
 TEST(Compact, AStoredReferenceWhereTheChildFollowsIsNotCanonical) {
   const SymDag sym = symmetricDagOf(
       reduceToDag(buildSvo(testing::randomSurfaceVoxels(6, 2))).view(), SymmetryGroup::Full);
-  CompactLevels bad = encodeCompact(sym);
+  CompactLevels bad = encodeCompact(sym, compact::kLayoutFollows);
   // encodeCompact's levels again, each leaf's place given size 0: no leaf follows another.
   const int count = sym.levelCount(), above = count - 2;
   std::vector<uint64_t> placeOf(sym.leaves.size());
@@ -291,10 +299,12 @@ TEST(Compact, AStoredReferenceWhereTheChildFollowsIsNotCanonical) {
                : compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1]);
     std::vector<uint8_t>& bytes = bad.levels[size_t(l)];
     bytes.clear();
-    placeOf = encodeCompactLevel(level, sym.group, uint8_t(l == 0 ? sym.rootTransform : 0), order,
-                                 placeOf, [&](std::span<const uint8_t> piece) {
-                                   bytes.insert(bytes.end(), piece.begin(), piece.end());
-                                 });
+    placeOf = encodeCompactLevel(
+        level, sym.group, uint8_t(l == 0 ? sym.rootTransform : 0), order, placeOf,
+        [&](std::span<const uint8_t> piece) {
+          bytes.insert(bytes.end(), piece.begin(), piece.end());
+        },
+        compact::kLayoutFollows);
   }
   const std::string fault = faultOf(compactBuffer(bad));
   EXPECT_NE(fault.find("x.bin: level " + std::to_string(above) + ": node at byte "),
@@ -303,6 +313,97 @@ TEST(Compact, AStoredReferenceWhereTheChildFollowsIsNotCanonical) {
   EXPECT_NE(fault.find("has a reference where it follows its sibling (code 3 is canonical)"),
             std::string::npos)
       << fault;
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+namespace {
+
+// The bits a compact level's references take (codes' widths; a follows child's B).
+uint64_t referenceBits(std::span<const uint8_t> level) {
+  const CompactLevelView view(level);
+  uint64_t total = 0;
+  for (uint64_t at = 0; at < view.size();) {
+    const uint32_t h = view.header(at);
+    uint64_t bits = 16;
+    for (int o = 0; o < 8; ++o) bits += uint64_t(view.width(int(h >> (2 * o) & 3)));
+    total += bits - 16;
+    at += (bits + 7) / 8;
+  }
+  return total;
+}
+
+}  // namespace
+
+// Per level (docs/format.md, section 14): each level's layout is whichever
+// of 1 and 2 takes fewer reference bits over the same level below (ties: 1),
+// and the stored order does not depend on it.
+TEST(Compact, EachLevelTakesTheLayoutWhoseReferencesTakeFewerBits) {
+  int seen[3] = {0, 0, 0};
+  for (SymmetryGroup g : kGroups)
+    for (uint64_t seed = 1; seed <= 3; ++seed) {
+      const SymDag sym =
+          symmetricDagOf(reduceToDag(buildSvo(testing::randomSurfaceVoxels(9, seed))).view(), g);
+      const CompactLevels c = encodeCompact(sym);
+      const int count = sym.levelCount();
+      const std::vector<uint32_t> leafOrder =
+          compactStoredOrder(sym.leaves.size(), sym.interior[size_t(count) - 2]);
+      std::vector<uint64_t> placeOf(sym.leaves.size());
+      for (size_t k = 0; k < leafOrder.size(); ++k) placeOf[leafOrder[k]] = compact::place(k, 1);
+      for (int l = count - 2; l >= 0; --l) {
+        const SymLevel& level = sym.interior[size_t(l)];
+        const std::vector<uint32_t> order =
+            l == 0 ? std::vector<uint32_t>{0}
+                   : compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1]);
+        // The order is layout 1's, whatever this level's layout.
+        if (l > 0)
+          EXPECT_EQ(order, compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1],
+                                              compact::kLayoutFollows));
+        std::array<std::vector<uint8_t>, 3> bytes;
+        std::vector<uint64_t> next;
+        for (int layout : {compact::kLayoutFollows, compact::kLayoutWidthsInParentOrder,
+                           compact::kLayoutPerLevel}) {
+          std::vector<uint8_t>& out = bytes[size_t(layout - 1)];
+          next = encodeCompactLevel(
+              level, sym.group, uint8_t(l == 0 ? sym.rootTransform : 0), order, placeOf,
+              [&](std::span<const uint8_t> piece) {
+                out.insert(out.end(), piece.begin(), piece.end());
+              },
+              layout);
+        }
+        const bool follows = referenceBits(bytes[0]) <= referenceBits(bytes[1]);
+        EXPECT_EQ(bytes[2], follows ? bytes[0] : bytes[1]) << "level " << l << " seed " << seed;
+        EXPECT_EQ(bytes[2], c.levels[size_t(l)]) << "level " << l;
+        ++seen[follows ? 1 : 2];
+        placeOf = next;
+      }
+    }
+  // Both appear: the lowest levels, into shared bricks, keep three widths.
+  EXPECT_GT(seen[1], 0);
+  EXPECT_GT(seen[2], 0);
+}
+
+// Layout 2 where layout 1 takes fewer bits is not the writer's: named, the
+// level and the byte. Layout 1 on every level (the files written before
+// layout 2) stays canonical.
+TEST(Compact, Layout2WhereLayout1TakesFewerBitsIsNotCanonical) {
+  const SymDag sym = symmetricDagOf(
+      reduceToDag(buildSvo(testing::randomSurfaceVoxels(9, 2))).view(), SymmetryGroup::Full);
+  const CompactLevels chosen = encodeCompact(sym),
+                      two = encodeCompact(sym, compact::kLayoutWidthsInParentOrder);
+  int lowestFollows = -1;  // from the leaves up, the first level that takes layout 1
+  for (int l = 0; l + 1 < int(chosen.levels.size()); ++l)
+    if (chosen.levels[size_t(l)][compact::kLayoutByte] == compact::kLayoutFollows)
+      lowestFollows = l;
+  ASSERT_GE(lowestFollows, 0);
+  EXPECT_EQ(faultOf(compactBuffer(two)),
+            "x.bin: level " + std::to_string(lowestFollows) +
+                ": byte 5: layout 2, but layout 1 takes fewer reference bits (the canonical "
+                "choice; ties go to 1)");
+  EXPECT_EQ(faultOf(compactBuffer(encodeCompact(sym, compact::kLayoutFollows))), "");
+  EXPECT_EQ(faultOf(compactBuffer(chosen)), "");
 }
 
 }  // namespace svodag

@@ -917,12 +917,12 @@ struct CountRecord {
   uint64_t parent;  // its first reference: the parent's canonical index << 3 | slot
   uint32_t k;
 };
-// compactStoredOrder's: most references first, ties by canonical index; in
-// layout 1 the nodes referenced once by their parent's order.
+// compactStoredOrder's: most references first, ties by canonical index;
+// outside layout 0 the nodes referenced once by their parent's order.
 struct MostReferenced {
   bool operator()(const CountRecord& a, const CountRecord& b) const {
     if (a.count != b.count) return a.count > b.count;
-    if (compact::kLayout == compact::kLayoutFollows && a.count == 1) return a.parent < b.parent;
+    if (compact::onceInParentOrder(compact::kLayout) && a.count == 1) return a.parent < b.parent;
     return a.k < b.k;
   }
 };
@@ -1031,7 +1031,7 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
                                              CompactLevelFile& file) {
   const int tbits = transformBits(group);
   SpillSorter<SlotValue, ByNodeSlot<SlotValue>> values(space);
-  std::array<uint64_t, 65> needing{};
+  std::array<uint64_t, 65> all{}, notFollowing{};  // as encodeCompactLevel counts them
   {
     SpillSorter<ChildUse, ByChild> uses(space);
     uint32_t node = 0;
@@ -1066,21 +1066,23 @@ std::unique_ptr<SpilledValues> encodeSpilled(const ClassFile& level, SpilledValu
           throw Error(ErrorKind::Internal, "compact stage: a spilled value out of order");
         s.places[c] = v.place;
         s.transforms[c] = v.transform;
-        if (!compactChildFollows(compact::kLayout, s.places, c))
-          ++needing[size_t(
-              compactReferenceBits(compact::placePosition(v.place) << tbits | v.transform))];
+        const int bits =
+            compactReferenceBits(compact::placePosition(v.place) << tbits | v.transform);
+        ++all[size_t(bits)];
+        if (!compactChildFollows(compact::kLayoutFollows, s.places, c))
+          ++notFollowing[size_t(bits)];
       }
       stored.push(s);
     }
     if (!r.empty()) throw Error(ErrorKind::Internal, "compact stage: a spilled node with no rank");
   }
-  const std::array<uint8_t, 3> widths = compactReferenceWidths(needing);
+  const CompactCoding coding = compactLevelCoding(all, notFollowing, group);
   auto offsetOf = std::make_unique<SpilledValues>(space);
-  std::vector<uint8_t> bytes = compactLevelPrefix(widths, group, rootTransform);
+  std::vector<uint8_t> bytes = compactLevelPrefix(coding, group, rootTransform);
   uint64_t written = 0;  // bytes handed to the file, prefix included
   for (StoredNode s; stored.next(s);) {
     const uint64_t at = written + bytes.size();
-    appendCompactNode(bytes, widths, group, s.mask, s.places, s.transforms);
+    appendCompactNode(bytes, coding, group, s.mask, s.places, s.transforms);
     offsetOf->push(
         {compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at), s.k});
     if (bytes.size() >= (size_t{1} << 20)) {

@@ -36,6 +36,16 @@ std::vector<char> bytesOf(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), {}};
 }
 
+// Bit k set when some interior level has layout k (docs/format.md, section 14).
+template <class Levels>
+int layoutsOf(const Levels& levels) {
+  int seen = 0;
+  for (size_t l = 0; l + 1 < levels.size(); ++l) seen |= 1 << levels[l][compact::kLayoutByte];
+  return seen;
+}
+constexpr int kBothLayouts =
+    1 << compact::kLayoutFollows | 1 << compact::kLayoutWidthsInParentOrder;
+
 class CompactBuild : public ::testing::Test {
  protected:
   void TearDown() override {
@@ -62,6 +72,9 @@ class CompactBuild : public ::testing::Test {
     }
     const auto expected = bytesOf(converted);
     ASSERT_FALSE(expected.empty());
+    if (o.depth >= 7)  // the writer's choice differs between the levels: both in the one file
+      EXPECT_EQ(layoutsOf(SvdagFile::open(converted).contents().compactLevels), kBothLayouts)
+          << name;
     for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
       for (int threads : {1, 2}) {
         BuildOptions t = o;
@@ -165,8 +178,10 @@ void CompactBuild::expectStageBytes(int depth) {
                    dag.leaves.size()});
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
     const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
-    // The writer's layout: once-referenced children that follow their sibling (code 3).
+    // The writer's layouts: children that follow (code 3) on the upper levels, three
+    // widths where the references go into shared nodes; both in the one file.
     ASSERT_EQ(expected.levels[0][compact::kLayoutByte], compact::kLayoutFollows);
+    if (depth >= 7) ASSERT_EQ(layoutsOf(expected.levels), kBothLayouts);
     CompactStageOptions options;
     options.group = group;
     options.threads = 2;

@@ -8,8 +8,8 @@
 // nodes in another order), so the GPU holds what the plain file would.
 // Before any of it is used every byte is checked as parseCompact checks it
 // for bounds and references: each prefix (widths 1 <= w1 < w2 < w3 <= 64 in
-// layout 0, 1 <= w1 < w2 <= 64 and w3 = 0 in layout 1, group 8 or 48 and the
-// layout 0 or 1 on every level, the root transform on level 0 alone, zero
+// layouts 0 and 2, 1 <= w1 < w2 <= 64 and w3 = 0 in layout 1, group 8 or 48 on
+// every level, layout 0 on every level or on none, the root transform on level 0 alone, zero
 // bytes zero), each node (header not 0, no reference cut short, no first
 // child that follows, transforms below the group size), each reference (an
 // interior one at the start of a node of the level below, a leaf one below
@@ -233,9 +233,10 @@ export class CompactExpander {
     };
     if (bytes.length < 8) fault(`${bytes.length} bytes, shorter than its 8-byte prefix`);
     const [w1, w2, w3, group, root, layout] = bytes;
-    if (layout > 1) fault(`layout ${layout} is unknown (0 or 1)`);
+    if (layout > 2) fault(`layout ${layout} is unknown (0, 1 or 2)`);
+    // Layout 2 codes a level as 0 does; 0 is never mixed with 1 or 2 (their once-runs' orders differ).
     if (l === 0) this.layout = layout;
-    else if (layout !== this.layout) fault(`layout ${layout} where level 0 has ${this.layout}`);
+    else if ((layout === 0) !== (this.layout === 0)) fault(`layout ${layout} where level 0 has ${this.layout}`);
     const follows = layout === 1;
     if (follows ? !(w1 >= 1 && w1 < w2 && w2 <= 64 && w3 === 0) : !(w1 >= 1 && w1 < w2 && w2 < w3 && w3 <= 64))
       fault(`reference widths ${w1}, ${w2}, ${w3} are not ${follows ? 'two increasing in 1 .. 64 and a 0' : 'increasing in 1 .. 64'}`);
