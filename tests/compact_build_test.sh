@@ -20,15 +20,9 @@ args=(build "$mesh" --depth 9 --progress none)
 "$svodag" "${args[@]}" -o "$dir/plain.svdag" 2>/dev/null
 for group in 8 48; do
   "$svodag" convert "$dir/plain.svdag" -o "$dir/convert-$group.svdag" --encoding compact --symmetry $group
-  # The layout bytes of the interior levels (kind 4; docs/format.md, section 14): 1 and 2 both,
-  # so every comparison below covers a file that mixes them.
-  layouts=$(python3 -c '
-import struct, sys
-b = open(sys.argv[1], "rb").read()
-n = struct.unpack_from("<I", b, 16)[0]
-print(" ".join(sorted({str(b[struct.unpack_from("<Q", b, 80 + 40 * i + 8)[0] + 5])
-                       for i in range(n) if struct.unpack_from("<I", b, 80 + 40 * i)[0] == 4})))' \
-    "$dir/convert-$group.svdag")
+  # Layouts 1 and 2 both (docs/format.md, section 14): every comparison below covers a
+  # file that mixes them.
+  layouts=$(python3 "$(dirname "$0")/support/compact_layouts.py" "$dir/convert-$group.svdag")
   [ "$layouts" = "1 2" ] || fail "group $group: the converted file's layouts are '$layouts', not both 1 and 2"
 done
 

@@ -30,6 +30,29 @@ for symmetry in 8 48; do
   cmp "$work/plain.png" "$work/t$symmetry.png" || fail "compact $symmetry, tracing layout: a different picture"
 done
 
+# The corpus's compact files of every layout (docs/format.md, section 14): the
+# writer's (1 and 2 per level), layout 1 on every level and layout 0 (the
+# files of before): each verifies, converts to plain and back, and traces in
+# place the plain file's picture.
+corpus=$(dirname "$0")/corpus/svdag
+for name in valid-compact-48:"1 2" valid-compact-48-layout1:1 valid-compact-48-layout0:0; do
+  file=$corpus/${name%%:*}.svdag
+  layouts=$(python3 "$(dirname "$0")/support/compact_layouts.py" "$file")
+  [ "$layouts" = "${name#*:}" ] || fail "$file: layouts '$layouts', not '${name#*:}'"
+  "$svodag" verify "$file" >/dev/null 2>"$work/err" || fail "verify $file: $(cat "$work/err")"
+  "$svodag" convert "$file" -o "$work/corpus-plain.svdag" --encoding plain 2>"$work/err" ||
+    fail "convert $file to plain: $(cat "$work/err")"
+  "$svodag" convert "$work/corpus-plain.svdag" -o "$work/corpus-again.svdag" --encoding compact --symmetry 48
+  cmp -s "$work/corpus-again.svdag" "$corpus/valid-compact-48.svdag" ||
+    fail "$file converted to plain and back is not the writer's file"
+  render "$work/corpus-plain.svdag" corpus-plain
+  render "$file" corpus-compact
+  for kind in "" -shadows; do
+    cmp "$work/corpus-plain$kind.png" "$work/corpus-compact$kind.png" || fail "$file in place: a different picture ($kind)"
+  done
+  rm -f "$work"/corpus-*
+done
+
 # a damaged compact file is refused before anything is traced: exit 4, named
 python3 - "$work/c48.svdag" "$work/bad.svdag" <<'PY'
 import sys

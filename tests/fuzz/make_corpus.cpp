@@ -311,14 +311,47 @@ int main(int argc, char** argv) {
                       SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}", {},
                       compact::kLayoutWidths);
     add("valid-compact-48-layout0.svdag", readFile(c48old.string()), "");
+    // Layout 1 on every level, the bytes of files written before layout 2
+    // (the old valid-compact-48.svdag byte for byte): still read.
+    const std::filesystem::path c48one = dir / "valid-compact-48-layout1.svdag";
+    writeCompactSvdag(c48one.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
+                      SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}", {},
+                      compact::kLayoutFollows);
+    add("valid-compact-48-layout1.svdag", readFile(c48one.string()), "");
+    const Bytes chosen = readFile(c48.string());
+    {
+      // The writer's file mixes the layouts: 1 above, 2 on the level above the leaves.
+      const SectionEntry e = entryOf(chosen, 5);
+      if (chosen[entryOf(chosen, 0).offset + 5] != 1 || chosen[e.offset + 5] != 2)
+        throw std::runtime_error("make_corpus: valid-compact-48.svdag does not mix layouts 1 and 2");
+    }
 
-    // Layout 1's faults (docs/format.md, section 14), in the 48 file: levels
-    // 0-5 in sections 0-5, the leaves in section 6.
-    const Bytes good = readFile(c48.string());
-    add("bad-compact-layout-2.svdag", editItem<uint8_t>(good, 1, 5, [](uint8_t& v) { v = 2; }),
-        "level 1: layout 2 is unknown (0 or 1)");
+    // The layouts' faults (docs/format.md, section 14), in the 48 files:
+    // levels 0-5 in sections 0-5, the leaves in section 6; those of layout 1
+    // in the file of layout 1 on every level.
+    const Bytes good = readFile(c48one.string());
+    add("bad-compact-layout-3.svdag", editItem<uint8_t>(good, 1, 5, [](uint8_t& v) { v = 3; }),
+        "level 1: layout 3 is unknown (0, 1 or 2)");
     add("bad-compact-layout-mixed.svdag", editItem<uint8_t>(good, 2, 5, [](uint8_t& v) { v = 0; }),
-        "level 2: layout differs from the root level's");
+        "level 2: layout 0 beside the root level's layout 1 (layout 0 stands on every level or "
+        "on none)");
+    add("bad-compact-layout-2-beside-0.svdag",
+        editItem<uint8_t>(readFile(c48old.string()), 2, 5, [](uint8_t& v) { v = 2; }),
+        "level 2: layout 2 beside the root level's layout 0 (layout 0 stands on every level or "
+        "on none)");
+    {
+      // Layout 2 on every level: well formed, but not the writer's choice where 1 takes fewer bits.
+      const std::filesystem::path c48two = dir / "layout-2.tmp";
+      writeCompactSvdag(c48two.string(), reduceToDag(buildSvo(voxelSetFromKeys(8, deep))).view(),
+                        SymmetryGroup::Full, WorldTransform{{10.0, -20.0, 30.0}, 0.5}, "{}", {},
+                        compact::kLayoutWidthsInParentOrder);
+      const Bytes two = readFile(c48two.string());
+      std::filesystem::remove(c48two);
+      const std::string message = parseMessage(two, "x");
+      if (message.find("but layout 1 takes fewer reference bits") == std::string::npos)
+        throw std::runtime_error("make_corpus: layout 2 everywhere was accepted: " + message);
+      add("bad-compact-layout-2-not-chosen.svdag", two, message.substr(message.find("level ")));
+    }
     {
       Bytes b = good;
       const size_t header = entryOf(b, 1).offset + compact::kLevelPrefixBytes;
@@ -358,10 +391,13 @@ int main(int argc, char** argv) {
     }
     if (!found) throw std::runtime_error("make_corpus: no follows child to move past its level");
     // Two leaves referenced once swapped, with their references: the same
-    // DAG, the once-referenced run out of its parents' order.
+    // DAG, the once-referenced run out of its parents' order; below a level
+    // of layout 1 and below one of layout 2 (the writer's file).
+    for (const auto& [file, name] : {std::pair<const Bytes&, const char*>{good, "bad-compact-once-order.svdag"},
+                                     {chosen, "bad-compact-once-order-layout-2.svdag"}}) {
     found = false;
     {
-      const Bytes level = levelBytes(good, 5);
+      const Bytes level = levelBytes(file, 5);
       const std::vector<CompactRef> refs = compactRefsOf(level);
       for (size_t r = 0; r < refs.size() && !found; ++r)
         for (size_t q = r + 1; q < refs.size() && !found; ++q) {
@@ -369,7 +405,7 @@ int main(int argc, char** argv) {
           const uint64_t a = refs[r].value >> 6, c = refs[q].value >> 6;
           const uint64_t va = c << 6 | (refs[r].value & 63), vc = a << 6 | (refs[q].value & 63);
           if (va >> refs[r].width || vc >> refs[q].width) continue;
-          Bytes b = good;
+          Bytes b = file;
           putBits(b, entryOf(b, 5).offset, refs[r].bit, refs[r].width, va);
           putBits(b, entryOf(b, 5).offset, refs[q].bit, refs[q].width, vc);
           sealSection(b, 5);
@@ -378,13 +414,16 @@ int main(int argc, char** argv) {
             std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
           sealSection(b, 6);
           const std::string message = parseMessage(b, "x");
-          if (message.find("out of its parent's order") == std::string::npos) continue;
-          add("bad-compact-once-order.svdag", b,
-              message.substr(message.find("leaf level 6: leaf")));
+          // Both referenced once (else the DAG changes and a level above is named).
+          if (message.find("out of its parent's order") == std::string::npos ||
+              message.find("leaf level 6: leaf") == std::string::npos)
+            continue;
+          add(name, b, message.substr(message.find("leaf level 6: leaf")));
           found = true;
         }
     }
     if (!found) throw std::runtime_error("make_corpus: no two once-referenced leaves to swap");
+    }
   }
 
   // Truncation, at every stage of the reader.
