@@ -247,10 +247,14 @@ for (const id of compactIds) {
   await expectFault(`${id}: an empty node header`, compact.meta, compact.bytes, (l, range, g) => {
     if (l === 1) range[at(g, level1) + 8] = range[at(g, level1) + 9] = 0;
   }, 'level 1 of the DAG: node at byte 0 is empty');
-  // Layout 1 (docs/format.md, section 14): a layout byte of 2, and code 3 on a first child.
+  // The layouts (docs/format.md, section 14): a layout byte of 3, layout 0 beside 1 or 2,
+  // and code 3 on a first child.
   await expectFault(`${id}: an unknown layout`, compact.meta, compact.bytes, (l, range, g) => {
-    if (l === 1) range[at(g, level1) + 5] = 2;
-  }, 'level 1 of the DAG: layout 2 is unknown (0 or 1)');
+    if (l === 1) range[at(g, level1) + 5] = 3;
+  }, 'level 1 of the DAG: layout 3 is unknown (0, 1 or 2)');
+  await expectFault(`${id}: layout 0 beside 1`, compact.meta, compact.bytes, (l, range, g) => {
+    if (l === 1) range[at(g, level1) + 5] = 0;
+  }, 'level 1 of the DAG: layout 0 where level 0 has 1');
   await expectFault(`${id}: a first child that follows`, compact.meta, compact.bytes, (l, range, g) => {
     if (l !== 1) return;
     const o = at(g, level1) + 8, header = range[o] | (range[o + 1] << 8);
