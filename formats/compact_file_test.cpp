@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "formats/compact.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
 #include "formats/svdag_prefix.h"
@@ -355,6 +356,50 @@ TEST(CompactFile, APrefixChecksTheReferencesIntoEachLevelItReads) {
   EXPECT_EQ(prefix.levelsAdded(), 2);  // nothing of level 2 kept
   EXPECT_EQ(prefix.compactLevels().size(), 2u);
   EXPECT_EQ(parseError(file), fault);  // the whole file: the same fault
+}
+
+}  // namespace svodag
+
+namespace svodag {
+
+// A file of the writer's, layout 1 on the upper levels and 2 below
+// (docs/format.md, section 14): read level by level as a prefix (a follows
+// child of a layout-1 level found through the layout-2 headers below it)
+// and whole, each prefix's voxels those of the plain DAG cut to its depth.
+TEST(CompactFile, AFileMixingLayoutsReadsByPrefixAndWhole) {
+  const Dag dag = randomDag(9, 6);
+  const SymDag sym = symmetricDagOf(dag.view(), SymmetryGroup::Full);
+  const CompactLevels levels = encodeCompact(sym);
+  bool followsAboveWidths = false;  // a layout-1 level right above a layout-2 one
+  for (size_t l = 0; l + 2 < levels.levels.size(); ++l)
+    followsAboveWidths = followsAboveWidths ||
+                         (levels.levels[l][compact::kLayoutByte] == compact::kLayoutFollows &&
+                          levels.levels[l + 1][compact::kLayoutByte] ==
+                              compact::kLayoutWidthsInParentOrder);
+  ASSERT_TRUE(followsAboveWidths);
+  const std::vector<uint8_t> file = sealedFile(9, levels, countTree(dag.view()).voxels, 48);
+  EXPECT_EQ(parseError(file), "");
+  std::vector<uint64_t> aligned((file.size() + 7) / 8);
+  std::memcpy(aligned.data(), file.data(), file.size());
+  const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()),
+                                       file.size());
+  SvdagPrefix prefix(bytes.first(sizeof(svdag::FileHeader)), bytes.size(), "test.svdag");
+  prefix.readTable(bytes.subspan(svdag::kTableOffset, prefix.tableEnd() - svdag::kTableOffset));
+  std::vector<std::span<const uint8_t>> sections;
+  for (int i = 0; i < prefix.sectionCount(); ++i) {
+    prefix.checkEntry(i);
+    const uint64_t from = prefix.previousEnd(i);
+    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
+  }
+  for (int l = 0; l < int(levels.levels.size()); ++l) {
+    prefix.addLevels(std::span(sections).subspan(size_t(l), 1));
+    EXPECT_EQ(prefix.levelsAdded(), l + 1);
+  }
+  // The voxels and counts walked in place through the mixed levels: the plain DAG's.
+  const std::vector<std::span<const uint8_t>> spans(sections.begin(),
+                                                    sections.begin() + levels.levels.size());
+  EXPECT_EQ(decodeCompactDag(9, spans), decodeDag(dag.view()));
+  EXPECT_EQ(countCompactTree(9, spans).svoNodesPerLevel, countTree(dag.view()).svoNodesPerLevel);
 }
 
 }  // namespace svodag
