@@ -70,7 +70,7 @@ int run(const Options& o) {
         build.threads = o.threads;
         svodag::build(build);
       }
-      // The plain DAG, then each group in the writer's layout (1) and in layout 0.
+      // The plain DAG, then each group in the writer's layouts (1 or 2 per level) and in layout 0.
       std::vector<Entry> entries(5);
       entries[0].label = "plain DAG";
       entries[0].file = std::make_unique<SvdagFile>(SvdagFile::open(base + ".svdag"));
@@ -85,7 +85,7 @@ int run(const Options& o) {
           writeCompactSvdag(path, plain.dag, group, plain.transform, plain.metadataJson, {},
                             layout);
         entries[size_t(k + 1)].label =
-            compactEncodingName(group) + ", layout " + std::to_string(layout);
+            compactEncodingName(group) + (k < 2 ? ", layouts per level" : ", layout 0");
         entries[size_t(k + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
       }
       for (Entry& e : entries) {

@@ -7,6 +7,9 @@
 // which would hold the reduced DAG), then walked bottom up holding two
 // levels' node tables. Prints one tab-separated row per level, then a line
 // "total ..." (and, for a file of the 8 reflections, the modelled .ssvdag).
+// refs_w3 counts code 3: a follows child on a layout-1 level (widths w1/w2/0),
+// the third width on a level of layout 0 or 2. The model depends on the
+// stored order alone, which a level's layout does not change.
 //
 // SymVox's .ssvdag (src/symvox/encoded_ssvdag.cpp, EncodedSSVDAG::save):
 // 36 bytes of box, side, level and node counts; u32 count and the interior
