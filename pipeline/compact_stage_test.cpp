@@ -61,7 +61,9 @@ class CompactBuild : public ::testing::Test {
 
   // The plain file converted, then the compact build at every tile depth
   // down to 1/512 of the grid, on 1 and 2 threads: the same bytes.
-  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group) {
+  // `bothLayouts`: the file must mix layouts 1 and 2 (docs/format.md, section 14).
+  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group,
+                          bool bothLayouts = false) {
     o.output = scratch(name + "-plain.svdag");
     buildInMemory(o);
     const std::string converted = scratch(name + "-converted.svdag");
@@ -72,7 +74,7 @@ class CompactBuild : public ::testing::Test {
     }
     const auto expected = bytesOf(converted);
     ASSERT_FALSE(expected.empty());
-    if (o.depth >= 7)  // the writer's choice differs between the levels: both in the one file
+    if (bothLayouts)
       EXPECT_EQ(layoutsOf(SvdagFile::open(converted).contents().compactLevels), kBothLayouts)
           << name;
     for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
@@ -98,7 +100,9 @@ TEST_F(CompactBuild, BunnyEqualsTheConvertedPlainBuild) {
   o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
   o.depth = 8;
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
-    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group);
+    // Under the 48 transforms the lowest level keeps three widths (layout 2), the others follow.
+    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group,
+                       group == SymmetryGroup::Full);
 }
 
 // The smallest grids: the root level directly above the leaves, and one between.
