@@ -9,7 +9,10 @@
 // "total ..." (and, for a file of the 8 reflections, the modelled .ssvdag).
 // refs_w3 counts code 3: a follows child on a layout-1 level (widths w1/w2/0),
 // the third width on a level of layout 0 or 2. The model depends on the
-// stored order alone, which a level's layout does not change.
+// stored order alone, which a level's layout does not change. layout1_refs
+// and layout2_refs: the bytes the level's references would take coded in
+// layout 1 and in layout 2 over the levels below as stored (the two totals
+// the writer's per-level choice compares; docs/format.md, section 14).
 //
 // SymVox's .ssvdag (src/symvox/encoded_ssvdag.cpp, EncodedSSVDAG::save):
 // 36 bytes of box, side, level and node counts; u32 count and the interior
@@ -89,8 +92,21 @@ struct LevelRow {
   std::array<uint64_t, 2> symvox{};           // SymVox's bytes, ties as stored / shuffled
   uint64_t short16 = 0, long32 = 0;           // its pointers, ties shuffled
   uint64_t toOnce = 0, impliedBits = 0;       // references to nodes referenced once; see pass 2
+  std::array<uint64_t, 2> layoutBits{};       // its references' bits in layouts 1 and 2
   std::array<uint64_t, 6> referenceCounts{};  // a compact level's; the root: none
 };
+
+// The bits of references needing 1..64 bits under `widths` (each the least that holds it).
+uint64_t bitsUnder(const std::array<uint64_t, 65>& needing, const std::array<uint8_t, 3>& widths) {
+  uint64_t bits = 0;
+  for (int b = 1; b <= 64; ++b)
+    for (uint8_t w : widths)
+      if (w >= b) {
+        bits += needing[size_t(b)] * w;
+        break;
+      }
+  return bits;
+}
 
 // SymVox's addresses of a level's nodes, by stored index: the nodes by reference count, most
 // first (the compact stored order), ties as stored (shuffle false) or shuffled, as SymVox's
@@ -176,13 +192,50 @@ int main(int argc, char** argv) try {
     const svodag::CompactLevelView view(level);
     const std::array<int, 4> width = {0, view.width(1), view.width(2), view.width(3)};
     row.widths = {level[0], level[1], level[2]};
+    // The references by the bits they need, and those of them that would not follow in layout 1.
+    std::array<uint64_t, 65> all{}, notFollowing{};
+    std::vector<uint64_t> places;  // the node's children's so far (compact::place)
+    const svodag::CompactLevelView belowView =
+        l + 1 == leafLevel ? svodag::CompactLevelView() : svodag::CompactLevelView(levels[size_t(l) + 1]);
+    const auto sizeOf = [&](uint64_t position) {
+      if (l + 1 == leafLevel) return uint64_t{1};
+      const uint32_t h = belowView.header(position);
+      uint64_t bits = 16;
+      for (int o = 0; o < 8; ++o) bits += uint64_t(belowView.width(int(h >> (2 * o) & 3)));
+      return (bits + 7) / 8;
+    };
     svodag::walkCompactNodes(
-        level, fault, [&](uint64_t at) { starts.add(at); },
+        level, fault,
+        [&](uint64_t at) {
+          starts.add(at);
+          places.clear();
+        },
         [&](uint64_t, uint64_t value, int, int code) {
           counts[childOf(value)]++;
           row.references[size_t(code)]++;
+          const uint64_t position = value >> transformBits;
+          places.push_back(svodag::compact::place(position, sizeOf(position)));
+          const int bits = svodag::compactReferenceBits(value);
+          ++all[size_t(bits)];
+          if (!svodag::compactChildFollows(svodag::compact::kLayoutFollows, places.data(),
+                                           int(places.size()) - 1))
+            ++notFollowing[size_t(bits)];
         },
         levels[size_t(l) + 1], l + 1 == leafLevel);
+    {
+      const svodag::SymmetryGroup g = svodag::SymmetryGroup(group);
+      uint64_t followers = 0;
+      for (int b = 1; b <= 64; ++b) followers += all[size_t(b)] - notFollowing[size_t(b)];
+      row.layoutBits[0] =
+          bitsUnder(notFollowing, svodag::compactLevelCoding(all, notFollowing, g,
+                                                             svodag::compact::kLayoutFollows)
+                                      .widths) +
+          followers * uint64_t(transformBits);
+      row.layoutBits[1] = bitsUnder(
+          all, svodag::compactLevelCoding(all, notFollowing, g,
+                                          svodag::compact::kLayoutWidthsInParentOrder)
+                   .widths);
+    }
     starts.rankAll();
     rows[size_t(l + 1)].referenceCounts = countBuckets(counts);
     const std::string where = name + ": level " + std::to_string(l + 1);
@@ -235,7 +288,7 @@ int main(int argc, char** argv) try {
   std::printf(
       "level\tnodes\tbytes\twidths\trefs_w1\trefs_w2\trefs_w3\tsymvox_stored\tsymvox_shuffled\t"
       "ptr16\tptr32\trefs_to_once\timplied_bytes\tnodes_ref_1\tref_2\tref_3-4\tref_5-16\tref_17-"
-      "256\tref_257+\n");
+      "256\tref_257+\tlayout1_refs\tlayout2_refs\n");
   const auto u = [](uint64_t v) { return static_cast<unsigned long long>(v); };
   uint64_t total = 0, implied = 0;
   std::array<uint64_t, 2> symvoxLevels{};
@@ -253,7 +306,7 @@ int main(int argc, char** argv) try {
                 u(r.references[3]), u(r.symvox[0]), u(r.symvox[1]), u(r.short16), u(r.long32),
                 u(r.toOnce), u(r.impliedBits / 8));
     for (uint64_t b : r.referenceCounts) std::printf("\t%llu", u(b));
-    std::printf("\n");
+    std::printf("\t%llu\t%llu\n", u(r.layoutBits[0] / 8), u(r.layoutBits[1] / 8));
   }
   std::printf("total levels %llu file %llu implied %llu\n", u(total), u(bytes.size()), u(implied));
   // The SymVox model is of a file of the 8 reflections; of another, only the table is.
