@@ -201,8 +201,7 @@ CompactCoding compactLevelCoding(const std::array<uint64_t, 65>& all,
   const std::array<uint8_t, 3> widths = chooseWidths(all, compact::kLayoutWidths, widthsBits);
   if (layout == compact::kLayoutWidths || layout == compact::kLayoutWidthsInParentOrder)
     return {layout, widths};
-  const std::array<uint8_t, 3> follows =
-      chooseWidths(stored, compact::kLayoutFollows, followsBits);
+  const std::array<uint8_t, 3> follows = chooseWidths(stored, compact::kLayoutFollows, followsBits);
   if (layout == compact::kLayoutFollows) return {layout, follows};
   // A child that follows keeps its transform's bits.
   uint64_t followers = 0;
@@ -215,8 +214,7 @@ CompactCoding compactLevelCoding(const std::array<uint64_t, 65>& all,
 std::vector<uint8_t> compactLevelPrefix(const CompactCoding& coding, SymmetryGroup group,
                                         uint8_t rootTransform) {
   const std::array<uint8_t, 3>& w = coding.widths;
-  return {w[0], w[1], w[2], uint8_t(groupSize(group)), rootTransform, uint8_t(coding.layout),
-          0,    0};
+  return {w[0], w[1], w[2], uint8_t(groupSize(group)), rootTransform, uint8_t(coding.layout), 0, 0};
 }
 
 void appendCompactNode(std::vector<uint8_t>& bytes, const CompactCoding& coding,
@@ -273,8 +271,8 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       __builtin_prefetch(
           &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
       places[s] = placeOf[level.children[first + s].node];
-      const int bits = bitsFor(compact::placePosition(places[s]) << tbits |
-                               level.children[first + s].transform);
+      const int bits =
+          bitsFor(compact::placePosition(places[s]) << tbits | level.children[first + s].transform);
       ++all[size_t(bits)];
       if (!compactChildFollows(compact::kLayoutFollows, places.data(), int(s)))
         ++stored[size_t(bits)];

@@ -372,10 +372,10 @@ TEST(CompactFile, AFileMixingLayoutsReadsByPrefixAndWhole) {
   const CompactLevels levels = encodeCompact(sym);
   bool followsAboveWidths = false;  // a layout-1 level right above a layout-2 one
   for (size_t l = 0; l + 2 < levels.levels.size(); ++l)
-    followsAboveWidths = followsAboveWidths ||
-                         (levels.levels[l][compact::kLayoutByte] == compact::kLayoutFollows &&
-                          levels.levels[l + 1][compact::kLayoutByte] ==
-                              compact::kLayoutWidthsInParentOrder);
+    followsAboveWidths =
+        followsAboveWidths ||
+        (levels.levels[l][compact::kLayoutByte] == compact::kLayoutFollows &&
+         levels.levels[l + 1][compact::kLayoutByte] == compact::kLayoutWidthsInParentOrder);
   ASSERT_TRUE(followsAboveWidths);
   const std::vector<uint8_t> file = sealedFile(9, levels, countTree(dag.view()).voxels, 48);
   EXPECT_EQ(parseError(file), "");

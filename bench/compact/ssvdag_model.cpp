@@ -196,7 +196,8 @@ int main(int argc, char** argv) try {
     std::array<uint64_t, 65> all{}, notFollowing{};
     std::vector<uint64_t> places;  // the node's children's so far (compact::place)
     const svodag::CompactLevelView belowView =
-        l + 1 == leafLevel ? svodag::CompactLevelView() : svodag::CompactLevelView(levels[size_t(l) + 1]);
+        l + 1 == leafLevel ? svodag::CompactLevelView()
+                           : svodag::CompactLevelView(levels[size_t(l) + 1]);
     const auto sizeOf = [&](uint64_t position) {
       if (l + 1 == leafLevel) return uint64_t{1};
       const uint32_t h = belowView.header(position);
@@ -231,10 +232,10 @@ int main(int argc, char** argv) try {
                                                              svodag::compact::kLayoutFollows)
                                       .widths) +
           followers * uint64_t(transformBits);
-      row.layoutBits[1] = bitsUnder(
-          all, svodag::compactLevelCoding(all, notFollowing, g,
-                                          svodag::compact::kLayoutWidthsInParentOrder)
-                   .widths);
+      row.layoutBits[1] =
+          bitsUnder(all, svodag::compactLevelCoding(all, notFollowing, g,
+                                                    svodag::compact::kLayoutWidthsInParentOrder)
+                             .widths);
     }
     starts.rankAll();
     rows[size_t(l + 1)].referenceCounts = countBuckets(counts);

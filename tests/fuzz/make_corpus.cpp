@@ -323,7 +323,8 @@ int main(int argc, char** argv) {
       // The writer's file mixes the layouts: 1 above, 2 on the level above the leaves.
       const SectionEntry e = entryOf(chosen, 5);
       if (chosen[entryOf(chosen, 0).offset + 5] != 1 || chosen[e.offset + 5] != 2)
-        throw std::runtime_error("make_corpus: valid-compact-48.svdag does not mix layouts 1 and 2");
+        throw std::runtime_error(
+            "make_corpus: valid-compact-48.svdag does not mix layouts 1 and 2");
     }
 
     // The layouts' faults (docs/format.md, section 14), in the 48 files:
@@ -393,36 +394,37 @@ int main(int argc, char** argv) {
     // Two leaves referenced once swapped, with their references: the same
     // DAG, the once-referenced run out of its parents' order; below a level
     // of layout 1 and below one of layout 2 (the writer's file).
-    for (const auto& [file, name] : {std::pair<const Bytes&, const char*>{good, "bad-compact-once-order.svdag"},
-                                     {chosen, "bad-compact-once-order-layout-2.svdag"}}) {
-    found = false;
-    {
-      const Bytes level = levelBytes(file, 5);
-      const std::vector<CompactRef> refs = compactRefsOf(level);
-      for (size_t r = 0; r < refs.size() && !found; ++r)
-        for (size_t q = r + 1; q < refs.size() && !found; ++q) {
-          if (refs[r].code == 3 || refs[q].code == 3) continue;
-          const uint64_t a = refs[r].value >> 6, c = refs[q].value >> 6;
-          const uint64_t va = c << 6 | (refs[r].value & 63), vc = a << 6 | (refs[q].value & 63);
-          if (va >> refs[r].width || vc >> refs[q].width) continue;
-          Bytes b = file;
-          putBits(b, entryOf(b, 5).offset, refs[r].bit, refs[r].width, va);
-          putBits(b, entryOf(b, 5).offset, refs[q].bit, refs[q].width, vc);
-          sealSection(b, 5);
-          const size_t leafAt = entryOf(b, 6).offset;
-          for (int i = 0; i < 8; ++i)
-            std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
-          sealSection(b, 6);
-          const std::string message = parseMessage(b, "x");
-          // Both referenced once (else the DAG changes and a level above is named).
-          if (message.find("out of its parent's order") == std::string::npos ||
-              message.find("leaf level 6: leaf") == std::string::npos)
-            continue;
-          add(name, b, message.substr(message.find("leaf level 6: leaf")));
-          found = true;
-        }
-    }
-    if (!found) throw std::runtime_error("make_corpus: no two once-referenced leaves to swap");
+    for (const auto& [file, name] :
+         {std::pair<const Bytes&, const char*>{good, "bad-compact-once-order.svdag"},
+          {chosen, "bad-compact-once-order-layout-2.svdag"}}) {
+      found = false;
+      {
+        const Bytes level = levelBytes(file, 5);
+        const std::vector<CompactRef> refs = compactRefsOf(level);
+        for (size_t r = 0; r < refs.size() && !found; ++r)
+          for (size_t q = r + 1; q < refs.size() && !found; ++q) {
+            if (refs[r].code == 3 || refs[q].code == 3) continue;
+            const uint64_t a = refs[r].value >> 6, c = refs[q].value >> 6;
+            const uint64_t va = c << 6 | (refs[r].value & 63), vc = a << 6 | (refs[q].value & 63);
+            if (va >> refs[r].width || vc >> refs[q].width) continue;
+            Bytes b = file;
+            putBits(b, entryOf(b, 5).offset, refs[r].bit, refs[r].width, va);
+            putBits(b, entryOf(b, 5).offset, refs[q].bit, refs[q].width, vc);
+            sealSection(b, 5);
+            const size_t leafAt = entryOf(b, 6).offset;
+            for (int i = 0; i < 8; ++i)
+              std::swap(b[leafAt + 8 * a + size_t(i)], b[leafAt + 8 * c + size_t(i)]);
+            sealSection(b, 6);
+            const std::string message = parseMessage(b, "x");
+            // Both referenced once (else the DAG changes and a level above is named).
+            if (message.find("out of its parent's order") == std::string::npos ||
+                message.find("leaf level 6: leaf") == std::string::npos)
+              continue;
+            add(name, b, message.substr(message.find("leaf level 6: leaf")));
+            found = true;
+          }
+      }
+      if (!found) throw std::runtime_error("make_corpus: no two once-referenced leaves to swap");
     }
   }
 
