@@ -36,6 +36,16 @@ std::vector<char> bytesOf(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), {}};
 }
 
+// Bit k set when some interior level has layout k (docs/format.md, section 14).
+template <class Levels>
+int layoutsOf(const Levels& levels) {
+  int seen = 0;
+  for (size_t l = 0; l + 1 < levels.size(); ++l) seen |= 1 << levels[l][compact::kLayoutByte];
+  return seen;
+}
+constexpr int kBothLayouts =
+    1 << compact::kLayoutFollows | 1 << compact::kLayoutWidthsInParentOrder;
+
 class CompactBuild : public ::testing::Test {
  protected:
   void TearDown() override {
@@ -51,7 +61,9 @@ class CompactBuild : public ::testing::Test {
 
   // The plain file converted, then the compact build at every tile depth
   // down to 1/512 of the grid, on 1 and 2 threads: the same bytes.
-  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group) {
+  // `bothLayouts`: the file must mix layouts 1 and 2 (docs/format.md, section 14).
+  void expectConvertBytes(BuildOptions o, const std::string& name, SymmetryGroup group,
+                          bool bothLayouts = false) {
     o.output = scratch(name + "-plain.svdag");
     buildInMemory(o);
     const std::string converted = scratch(name + "-converted.svdag");
@@ -62,6 +74,9 @@ class CompactBuild : public ::testing::Test {
     }
     const auto expected = bytesOf(converted);
     ASSERT_FALSE(expected.empty());
+    if (bothLayouts)
+      EXPECT_EQ(layoutsOf(SvdagFile::open(converted).contents().compactLevels), kBothLayouts)
+          << name;
     for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
       for (int threads : {1, 2}) {
         BuildOptions t = o;
@@ -85,7 +100,9 @@ TEST_F(CompactBuild, BunnyEqualsTheConvertedPlainBuild) {
   o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
   o.depth = 8;
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full})
-    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group);
+    // Under the 48 transforms the lowest level keeps three widths (layout 2), the others follow.
+    expectConvertBytes(o, "bunny-" + std::to_string(groupSize(group)), group,
+                       group == SymmetryGroup::Full);
 }
 
 // The smallest grids: the root level directly above the leaves, and one between.
@@ -165,8 +182,10 @@ void CompactBuild::expectStageBytes(int depth) {
                    dag.leaves.size()});
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
     const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
-    // The writer's layout: once-referenced children that follow their sibling (code 3).
+    // The writer's layouts: children that follow (code 3) on the upper levels, three
+    // widths where the references go into shared nodes; both in the one file.
     ASSERT_EQ(expected.levels[0][compact::kLayoutByte], compact::kLayoutFollows);
+    if (depth >= 7) ASSERT_EQ(layoutsOf(expected.levels), kBothLayouts);
     CompactStageOptions options;
     options.group = group;
     options.threads = 2;

@@ -20,6 +20,10 @@ args=(build "$mesh" --depth 9 --progress none)
 "$svodag" "${args[@]}" -o "$dir/plain.svdag" 2>/dev/null
 for group in 8 48; do
   "$svodag" convert "$dir/plain.svdag" -o "$dir/convert-$group.svdag" --encoding compact --symmetry $group
+  # Layouts 1 and 2 both (docs/format.md, section 14): every comparison below covers a
+  # file that mixes them.
+  layouts=$(python3 "$(dirname "$0")/support/compact_layouts.py" "$dir/convert-$group.svdag")
+  [ "$layouts" = "1 2" ] || fail "group $group: the converted file's layouts are '$layouts', not both 1 and 2"
 done
 
 # Every tiling, thread count and memory budget, both groups.
