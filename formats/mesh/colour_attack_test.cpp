@@ -575,9 +575,10 @@ using namespace test;
 
 namespace {
 
-// A .glb of `json` (padded) and, unless `bin` is empty, a BIN chunk of `bin`.
-std::string glbOf(std::string json, const std::string& bin) {
-  json.resize((json.size() + 3) / 4 * 4, ' ');
+// A .glb of `json` (padded, unless `pad` is false) and, unless `bin` is empty, a BIN chunk of
+// `bin`.
+std::string glbOf(std::string json, const std::string& bin, bool pad = true) {
+  if (pad) json.resize((json.size() + 3) / 4 * 4, ' ');
   std::string chunks;
   auto word = [&](uint32_t w) { chunks.append(reinterpret_cast<const char*>(&w), 4); };
   word(uint32_t(json.size())), word(0x4E4F534Au), chunks += json;
@@ -632,6 +633,24 @@ TEST(GltfAttack, AGlbWhoseLengthsLieIsRefusedByName) {
                                    "chunk of 36 bytes");
   path = writeFile("nobin.glb", glbOf(oneMeshGlbJson(36), ""));
   EXPECT_EQ(streamError(path), path + ": buffer 0: no uri, and the GLB has no BIN chunk");
+}
+
+TEST(GltfAttack, AGlbWhoseJsonChunkIsNotPaddedReadsTheBinChunkAfterIt) {
+  // trimesh's cube.glb and pins.glb: a JSON chunk of 962 bytes, the BIN chunk at byte 982. It
+  // was "no uri, and the GLB has no BIN chunk".
+  std::string json = oneMeshGlbJson(36);
+  json.resize((json.size() + 3) / 4 * 4 + 1, ' ');  // one byte past a boundary
+  const std::string path = writeFile("unpadded.glb", glbOf(json, kTriangle, false));
+  const std::vector<Triangle> read = streamAll(path);
+  const std::vector<Triangle> padded = streamAll(writeFile("padded.glb", glbOf(json, kTriangle)));
+  ASSERT_EQ(read.size(), 1u);
+  ASSERT_EQ(padded.size(), 1u);
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(read[0].v[c], padded[0].v[c]);
+  EXPECT_EQ(streamWarnings(path),
+            std::vector<std::string>{path + ": the GLB's BIN chunk starts at byte " +
+                                     std::to_string(20 + json.size()) +
+                                     ", not on a 4-byte boundary (its JSON chunk is not padded); "
+                                     "read there"});
 }
 
 TEST(GltfAttack, AnImageBufferViewOutsideItsBufferIsRefused) {

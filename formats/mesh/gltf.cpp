@@ -110,9 +110,11 @@ size_t tooDeepAt(std::string_view json) {
 }
 
 // A .glb's JSON and BIN chunks, each checked to lie inside the file and the GLB's own length
-// (any u32 a header gives, without overflow). `bin` stays empty without a BIN chunk.
+// (any u32 a header gives, without overflow). `bin` stays empty without a BIN chunk;
+// `warning` says when the BIN chunk was found right after an unpadded JSON chunk.
 struct GlbChunks {
   std::string_view json, bin;
+  std::string warning;
 };
 GlbChunks splitGlb(std::string_view glb, const std::string& path) {
   auto word = [&](size_t at) {
@@ -133,8 +135,18 @@ GlbChunks splitGlb(std::string_view glb, const std::string& path) {
     throwInputError(path + ": the GLB's first chunk is no JSON chunk within its " +
                     std::to_string(length) + " bytes");
   GlbChunks chunks{glb.substr(20, jsonLength), {}};
-  const uint64_t binAt = 20 + (jsonLength + 3) / 4 * 4;  // chunks start 4-byte aligned
-  if (binAt + 8 <= length && word(binAt + 4) == 0x004E4942) {
+  const auto binChunkAt = [&](uint64_t at) {
+    return at + 8 <= length && word(at + 4) == 0x004E4942;
+  };
+  uint64_t binAt = 20 + (jsonLength + 3) / 4 * 4;  // chunks start 4-byte aligned
+  // Exporters that leave the JSON unpadded (trimesh's cube.glb and pins.glb) put the BIN chunk
+  // right after it; "BIN\0" cannot match itself 1 to 3 bytes along, so either place is sure.
+  if (!binChunkAt(binAt) && binAt != 20 + jsonLength && binChunkAt(20 + jsonLength)) {
+    binAt = 20 + jsonLength;
+    chunks.warning = path + ": the GLB's BIN chunk starts at byte " + std::to_string(binAt) +
+                     ", not on a 4-byte boundary (its JSON chunk is not padded); read there";
+  }
+  if (binChunkAt(binAt)) {
     const uint64_t binLength = word(binAt);
     if (binLength > length - binAt - 8)
       throwInputError(path + ": the GLB's BIN chunk of " + std::to_string(binLength) +
@@ -503,7 +515,8 @@ class GltfTriangleStream final : public TriangleStream {
     mapped_ = !source.bytes;
     if (!source.bytes) folder_ = std::filesystem::path(source.path).parent_path().string();
     const std::string_view bytes(file_->begin(), file_->size());
-    const GlbChunks chunks = binary ? splitGlb(bytes, path()) : GlbChunks{bytes, {}};
+    const GlbChunks chunks = binary ? splitGlb(bytes, path()) : GlbChunks{bytes, {}, {}};
+    if (!chunks.warning.empty()) warnings_.push_back(chunks.warning);
     const std::string_view json = chunks.json;
     if (json.size() > budget_)
       throwInputError(path() + ": its JSON" + (binary ? " chunk" : "") + " is " +
