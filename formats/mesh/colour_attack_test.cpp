@@ -100,6 +100,50 @@ std::string error(const std::string& name, const std::string& text) {
 
 }  // namespace
 
+TEST(GltfAttack, AGltfOfVersionOneOrOfMembersOfAnotherKindIsRefusedByName) {
+  // assimp's glTF 1.0 files (TwoBoxes.gltf: objects in dictionaries) and glTF2/wrongTypes: read
+  // through tinygltf they were "no triangles", or drawn with their base colour lost.
+  const std::string v2 = R"("version":"2.0")";
+  const std::string good = Gltf{}.json();
+  const std::string reads =
+      " (asset.version; this reader reads glTF 2: convert the file, e.g. "
+      "with glTF-Pipeline or Blender)";
+  for (const auto& [version, named] : {std::pair<std::string, std::string>{R"("1.0")", "1.0"},
+                                       {"1", "1"},
+                                       {R"("20.0")", "20.0"}}) {
+    std::string text = good;
+    text.replace(text.find(v2), v2.size(), R"("version":)" + version);
+    const std::string path = writeFile("v1.gltf", text);
+    EXPECT_EQ(streamError(path), path + ": glTF version " + named + reads);
+  }
+  const std::string material =
+      R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":-1}}}],)";
+  const std::string drawn = R"({"primitives":[{"attributes":{"POSITION":0},"material":0}]})";
+  for (const auto& [gltf, fault] : std::vector<std::pair<Gltf, std::string>>{
+           {Gltf{.meshes = R"({"primitives":{"attributes":{"POSITION":0}}})"},
+            "mesh 0: primitives is not a JSON array"},
+           {Gltf{.meshes = R"({"primitives":[{"attributes":[0]}]})"},
+            "mesh 0 primitive 0: attributes is not a JSON object"},
+           {Gltf{.meshes = R"({"primitives":[{"attributes":{"POSITION":"0"}}]})"},
+            "mesh 0 primitive 0: attribute POSITION is not an index (a whole number from 0)"},
+           {Gltf{.nodes = R"({"mesh":"0"})"},
+            "node 0: mesh is not an index (a whole number from 0)"},
+           {Gltf{.scenes = R"({"nodes":[-1]})"},
+            "scene 0: nodes 0 is not an index (a whole number from 0)"},
+           {Gltf{.members = material, .meshes = drawn},
+            "material 0: pbrMetallicRoughness: baseColorTexture: index is not an index (a whole "
+            "number from 0)"},
+           {Gltf{.members = R"("materials":[{"pbrMetallicRoughness":["x"]}],)", .meshes = drawn},
+            "material 0: pbrMetallicRoughness is not a JSON object"}}) {
+    const std::string path = writeFile("kinds.gltf", gltf.json());
+    EXPECT_EQ(streamError(path, withColour()), path + ": " + fault);
+  }
+  // Without colour no material is read, so none is checked: the shape reads as before.
+  EXPECT_EQ(streamAll(writeFile("nocolour.gltf", Gltf{.members = material, .meshes = drawn}.json()))
+                .size(),
+            1u);
+}
+
 TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
   // 3 * 2^62 + 1 elements of 12 bytes: the byte count wraps to 12.
   const std::string e =

@@ -602,13 +602,23 @@ class GltfTriangleStream final : public TriangleStream {
     tinygltf::Model& model = gltf_.model;
     if (!v.is_object()) throwInputError(path() + ": Root element is not a JSON object");
     const auto asset = v.find("asset");
-    if (asset == v.end() || !asset->is_object() || !asset->contains("version") ||
-        !(*asset)["version"].is_string())
+    if (asset == v.end() || !asset->is_object())
       throwInputError(path() + ": \"asset\" object not found in .gltf or not an object type");
+    // glTF 1.0 keeps its objects in dictionaries: read as 2.0 it drew nothing ("no triangles").
+    const auto version = asset->find("version");
+    if (version == asset->end() || !version->is_string() ||
+        version->get<std::string>().substr(0, 2) != "2.")
+      throwInputError(path() + ": glTF version " +
+                      (version == asset->end() ? std::string("missing")
+                       : version->is_string()  ? version->get<std::string>()
+                                               : version->dump()) +
+                      " (asset.version; this reader reads glTF 2: convert the file, e.g. with "
+                      "glTF-Pipeline or Blender)");
+    checkJsonKinds(v);
     std::string err;
     auto each = [&](const char* member, const auto& parseOne) {
       const auto found = v.find(member);
-      if (found == v.end() || !found->is_array()) return;
+      if (found == v.end()) return;
       for (size_t i = 0; i < found->size(); ++i) {
         const nlohmann::json& o = (*found)[i];
         if (!o.is_object())
@@ -692,6 +702,106 @@ class GltfTriangleStream final : public TriangleStream {
     });
     eachInto("samplers", model.samplers, [&](auto* x, const nlohmann::json& o) {
       return tinygltf::ParseSampler(x, &err, o, false);
+    });
+  }
+
+  // The members the geometry and the base colour are read from, each of the JSON kind the spec
+  // gives it: tinygltf's parsers take one of another kind (primitives as an object, a texture
+  // index of -1, pbrMetallicRoughness as an array) as absent, and drew or coloured nothing.
+  void checkJsonKinds(const nlohmann::json& v) const {
+    using Json = nlohmann::json;
+    enum class Kind { Array, Object, Index, Number };
+    const auto kindName = [](Kind k) {
+      return k == Kind::Array    ? "a JSON array"
+             : k == Kind::Object ? "a JSON object"
+             : k == Kind::Index  ? "an index (a whole number from 0)"
+                                 : "a number";
+    };
+    const auto is = [](const Json& j, Kind k) {
+      return k == Kind::Array    ? j.is_array()
+             : k == Kind::Object ? j.is_object()
+             : k == Kind::Index
+                 ? j.is_number_unsigned() || (j.is_number_float() && j.get<double>() >= 0 &&
+                                              j.get<double>() == std::floor(j.get<double>()))
+                 : j.is_number();
+    };
+    // `o`'s member `key` is absent or of `kind`; returns it, or nullptr.
+    const auto member = [&](const Json& o, const char* key, Kind kind,
+                            const std::string& at) -> const Json* {
+      const auto found = o.find(key);
+      if (found == o.end()) return nullptr;
+      if (!is(*found, kind))
+        throwInputError(path() + ": " + at + (at.empty() ? "" : ": ") + key + " is not " +
+                        kindName(kind));
+      return &*found;
+    };
+    // Each object of the array `key` (whose objects are each a `name`), named "AT NAME I".
+    const auto items = [&](const Json& o, const char* key, const char* name, const std::string& at,
+                           const auto& each) {
+      if (const Json* list = member(o, key, Kind::Array, at))
+        for (size_t i = 0; i < list->size(); ++i) {
+          const std::string item = (at.empty() ? "" : at + " ") + name + " " + std::to_string(i);
+          if (!(*list)[i].is_object())
+            throwInputError(path() + ": " + item + " is not a JSON object");
+          each((*list)[i], item);
+        }
+    };
+    const auto indices = [&](const Json& o, const char* key, const std::string& at) {
+      if (const Json* list = member(o, key, Kind::Array, at))
+        for (size_t i = 0; i < list->size(); ++i)
+          if (!is((*list)[i], Kind::Index))
+            throwInputError(path() + ": " + at + ": " + key + " " + std::to_string(i) + " is not " +
+                            kindName(Kind::Index));
+    };
+    for (const char* top :
+         {"buffers", "bufferViews", "accessors", "meshes", "nodes", "scenes", "skins"})
+      member(v, top, Kind::Array, "");
+    member(v, "scene", Kind::Index, "");
+    items(v, "meshes", "mesh", "", [&](const Json& mesh, const std::string& at) {
+      items(mesh, "primitives", "primitive", at,
+            [&](const Json& primitive, const std::string& pat) {
+              if (const Json* attributes = member(primitive, "attributes", Kind::Object, pat))
+                for (const auto& [name, index] : attributes->items())
+                  if (!is(index, Kind::Index))
+                    throwInputError(path() + ": " + pat + ": attribute " + name + " is not " +
+                                    kindName(Kind::Index));
+              for (const char* key : {"indices", "mode", "material"})
+                member(primitive, key, Kind::Index, pat);
+              member(primitive, "targets", Kind::Array, pat);
+            });
+    });
+    items(v, "nodes", "node", "", [&](const Json& node, const std::string& at) {
+      for (const char* key : {"mesh", "skin"}) member(node, key, Kind::Index, at);
+      indices(node, "children", at);
+      for (const char* key : {"matrix", "translation", "rotation", "scale", "weights"})
+        member(node, key, Kind::Array, at);
+    });
+    items(v, "scenes", "scene", "",
+          [&](const Json& scene, const std::string& at) { indices(scene, "nodes", at); });
+    items(v, "accessors", "accessor", "", [&](const Json& accessor, const std::string& at) {
+      for (const char* key : {"bufferView", "byteOffset"}) member(accessor, key, Kind::Index, at);
+    });
+    items(v, "bufferViews", "buffer view", "", [&](const Json& view, const std::string& at) {
+      for (const char* key : {"buffer", "byteOffset", "byteLength", "byteStride"})
+        member(view, key, Kind::Index, at);
+    });
+    if (!colour_) return;
+    for (const char* top : {"materials", "textures", "images", "samplers"})
+      member(v, top, Kind::Array, "");
+    items(v, "materials", "material", "", [&](const Json& material, const std::string& at) {
+      const Json* pbr = member(material, "pbrMetallicRoughness", Kind::Object, at);
+      if (!pbr) return;
+      const std::string pat = at + ": pbrMetallicRoughness";
+      member(*pbr, "baseColorFactor", Kind::Array, pat);
+      const Json* texture = member(*pbr, "baseColorTexture", Kind::Object, pat);
+      if (!texture) return;
+      const std::string tat = pat + ": baseColorTexture";
+      for (const char* key : {"index", "texCoord"}) member(*texture, key, Kind::Index, tat);
+      if (const Json* extensions = member(*texture, "extensions", Kind::Object, tat))
+        member(*extensions, "KHR_texture_transform", Kind::Object, tat + ": extensions");
+    });
+    items(v, "textures", "texture", "", [&](const Json& texture, const std::string& at) {
+      for (const char* key : {"source", "sampler"}) member(texture, key, Kind::Index, at);
     });
   }
 
