@@ -394,9 +394,20 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*mergeCmd) {
-      refuseToReplace(mergePlan.output, force);
       mergePlan.force = force;
       mergePlan.symmetry = symmetryOf(encoding);
+      refuseDirectory(mergePlan.output);
+      if (!force && std::filesystem::exists(mergePlan.output)) {
+        if (const std::optional<BuildReport> r = finishWrittenMerge(mergePlan)) {
+          std::fprintf(stderr,
+                       "%s: written already by this merge (%llu voxels at depth %d, %llu bytes); "
+                       "its work directory is cleaned up\n",
+                       mergePlan.output.c_str(), static_cast<unsigned long long>(r->voxels),
+                       r->depth, static_cast<unsigned long long>(r->fileBytes));
+          return 0;
+        }
+      }
+      refuseToReplace(mergePlan.output, force);
       if (!memory.empty()) mergePlan.memoryBudget = parseMemoryBudget(memory, "--memory");
       const BuildReport r = mergePlanned(mergePlan);
       std::fprintf(stderr, "%s: %llu tiles -> %llu voxels, %llu DAG nodes, %llu bytes, %.2f s\n",

@@ -419,27 +419,13 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options) {
     return std::nullopt;
   const WorkDir work(layout.root());
   const Journal journal(work.journal());
-  std::optional<DoneRecord> done;
-  try {
-    done = DoneRecord::last(journal, work.journal());
-  } catch (const Error&) {
-    return std::nullopt;  // not a record this build wrote
-  }
   const std::optional<ScanRecord> scan = ScanRecord::last(journal, work.journal());
-  if (!done || !scan) return std::nullopt;
-  BuildReport report;
-  try {
-    // The output, checked in full, is the file the journal says this build wrote ...
-    const SvdagFile file = SvdagFile::open(options.output);
-    const SvdagContents& c = file.contents();
-    if (c.headerChecksum != done->headerChecksum || c.fileBytes != done->bytes) return std::nullopt;
-    if (c.symmetryGroup != options.symmetry) return std::nullopt;  // another encoding asked for
-    report.voxels = c.voxelCount;
-    report.fileBytes = c.fileBytes;
-    report.depth = c.dag.depth;
-  } catch (const Error&) {
-    return std::nullopt;
-  }
+  if (!scan) return std::nullopt;
+  // The output, checked in full, is the file the journal says this build wrote ...
+  std::optional<BuildReport> written =
+      outputTheJournalNames(journal, work.journal(), options.output, options.symmetry);
+  if (!written) return std::nullopt;
+  BuildReport& report = *written;
   // ... and the work directory is this build's: the same inputs, as they are now, and parameters.
   std::vector<InputFile> inputs;
   std::vector<uint64_t> checksums;

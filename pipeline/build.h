@@ -123,6 +123,10 @@ std::optional<BuildReport> finishWrittenBuild(const BuildOptions& options);
 BuildReport buildInMemory(const BuildOptions& options);
 BuildReport buildShard(const ShardOptions& options);
 BuildReport mergePlanned(const MergePlanOptions& options);
+// finishWrittenBuild for a merge: the output exists and the planned work
+// directory's journal says this merge wrote it (a merge killed after the
+// rename, before it cleaned up); cleans up and returns what the file says.
+std::optional<BuildReport> finishWrittenMerge(const MergePlanOptions& options);
 
 // The active voxels of an OpenVDB grid, as importVdb (formats/vdb.h, in
 // svodag::vdb, which the pipeline does not link) read them from vdbPath, as

@@ -203,6 +203,16 @@ BuildReport buildShard(const ShardOptions& s) {
   return p.report;
 }
 
+std::optional<BuildReport> finishWrittenMerge(const MergePlanOptions& m) {
+  std::error_code error;
+  if (!fs::exists(m.output, error)) return std::nullopt;
+  PlannedWork p = openPlanned(m.workDir, WorkDir::Lock::Exclusive, "");
+  const std::optional<BuildReport> written =
+      outputTheJournalNames(*p.plan, p.work->journal(), m.output, m.symmetry);
+  if (written && !m.keepWork) p.work->removeArtifacts();
+  return written;
+}
+
 BuildReport mergePlanned(const MergePlanOptions& m) {
   const auto start = std::chrono::steady_clock::now();
   if (m.output.empty()) throw Error(ErrorKind::Usage, "merge: no output file");

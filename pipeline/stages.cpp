@@ -646,4 +646,25 @@ void writeStage(const BuildContext& c, const MergedDag& merged,
   c.progress.endStage();
 }
 
+std::optional<BuildReport> outputTheJournalNames(const Journal& journal,
+                                                 const std::string& journalPath,
+                                                 const std::string& output, int symmetry) {
+  try {
+    const std::optional<DoneRecord> done = DoneRecord::last(journal, journalPath);
+    if (!done) return std::nullopt;
+    const SvdagFile file = SvdagFile::open(output);
+    const SvdagContents& c = file.contents();
+    if (c.headerChecksum != done->headerChecksum || c.fileBytes != done->bytes ||
+        c.symmetryGroup != symmetry)
+      return std::nullopt;
+    BuildReport report;
+    report.voxels = c.voxelCount;
+    report.fileBytes = c.fileBytes;
+    report.depth = c.dag.depth;
+    return report;
+  } catch (const Error&) {
+    return std::nullopt;  // not a record or a file this run wrote
+  }
+}
+
 }  // namespace svodag

@@ -5,6 +5,7 @@
 // what the work directory holds and the journal names is not done again.
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -86,6 +87,13 @@ std::vector<ColourLevelSource> colourMergeStage(const BuildContext& c,
 void writeStage(const BuildContext& c, const MergedDag& merged,
                 const std::vector<ColourLevelSource>& colourLevels,
                 const std::vector<SourceFile>& sources, BuildReport& report);
+// The file `output`, checked in full, when it is the one the last "done" of
+// `journal` (at `journalPath`) names in the encoding `symmetry`: its voxels,
+// bytes and depth. Nothing for any other file, or none (a run killed after
+// the rename finds its output finished by this).
+std::optional<BuildReport> outputTheJournalNames(const Journal& journal,
+                                                 const std::string& journalPath,
+                                                 const std::string& output, int symmetry);
 
 // svodag plan: the tile jobs in the work directory's plan.json, for a
 // cluster's scheduler; returns their number (pipeline/cluster.cpp).

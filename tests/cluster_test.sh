@@ -72,4 +72,20 @@ wait $a || fail "the running shard failed"
 "$svodag" merge --work w -o x.svdag 2>/dev/null
 "$svodag" build scan.ply -o y.svdag --depth 12 2>/dev/null
 cmp -s x.svdag y.svdag || fail "depth 12: plan/tile/merge differs from svodag build"
+# A merge killed after its output is renamed into place, before it cleans up:
+# the same merge again finds its output finished (as svodag build does), where
+# it refused it as a file that "exists already".
+hide_kill_notices
+rm -rf w x.svdag y.svdag
+"$svodag" plan scan.ply --work w --depth 9 --tile-depth 7 >/dev/null 2>&1
+"$svodag" tile --work w --shard 0/1 2>/dev/null
+set +e
+SVODAG_CRASH_AT=output-renamed:1 "$svodag" merge --work w -o x.svdag 2>/dev/null; code=$?
+set -e
+[ $code -eq 137 ] || fail "the merge was not killed after its rename: $code"
+"$svodag" merge --work w -o x.svdag 2>err || fail "the merge run again after its rename: $(cat err)"
+grep -q "x.svdag: written already by this merge" err || fail "the merge run again said: $(cat err)"
+[ -z "$(ls w/tiles)" ] || fail "the merge run again left its tiles"
+"$svodag" build scan.ply -o y.svdag --depth 9 2>/dev/null
+cmp -s x.svdag y.svdag || fail "the merge killed after its rename differs from svodag build"
 echo "cluster_test: ok"
