@@ -104,9 +104,13 @@ SceneScan scanScene(const std::vector<InputFile>& inputs, const ReadOptions& rea
     for (const auto& bad : *badInputs) all += (all.empty() ? "" : "\n") + bad.second;
     throw Error(ErrorKind::Input, all);
   }
-  if (scan.triangles == 0)
-    throw Error(ErrorKind::Input,
-                (inputs.size() == 1 ? inputs[0].path() : "the input meshes") + ": no triangles");
+  if (scan.triangles == 0) {
+    // What the readers skipped is why (a glTF of points or lines): said here, as the build stops.
+    std::string why;
+    for (const std::string& warning : scan.warnings) why += (why.empty() ? " (" : "; ") + warning;
+    throw Error(ErrorKind::Input, (inputs.size() == 1 ? inputs[0].path() : "the input meshes") +
+                                      ": no triangles" + (why.empty() ? "" : why + ")"));
+  }
   return scan;
 }
 

@@ -214,4 +214,20 @@ for bad in "--lod nan" "--lod -1" "--lod inf" "--azimuth nan" "--azimuth 1e9" "-
 done
 [ ! -e "$work/r.png" ] || fail "a refused render wrote its picture"
 
+# A mesh whose only primitives are points or lines (glTF-Asset-Generator's
+# Mesh_PrimitiveMode_00 to _03, _07 to _10): "no triangles" says why, with the
+# reader's warnings, which a failed build printed nowhere.
+python3 - "$work/points.gltf" <<'PY'
+import base64, json, struct, sys
+data = base64.b64encode(struct.pack("<9f", 0, 0, 0, 1, 0, 0, 0, 1, 0)).decode()
+json.dump({"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 0}]}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
+           "bufferViews": [{"buffer": 0, "byteLength": 36}],
+           "buffers": [{"byteLength": 36, "uri": "data:application/octet-stream;base64," + data}]},
+          open(sys.argv[1], "w"))
+PY
+expect 3 "points.gltf: no triangles \(.*points.gltf: mesh 0 primitive 0: points or lines \(mode 0\) have no surface; skipped\)$" \
+  build "$work/points.gltf" -o "$work/points.svdag" --depth 5
+
 echo "cli_attack_test: ok"
