@@ -100,6 +100,50 @@ std::string error(const std::string& name, const std::string& text) {
 
 }  // namespace
 
+TEST(GltfAttack, AGltfOfVersionOneOrOfMembersOfAnotherKindIsRefusedByName) {
+  // assimp's glTF 1.0 files (TwoBoxes.gltf: objects in dictionaries) and glTF2/wrongTypes: read
+  // through tinygltf they were "no triangles", or drawn with their base colour lost.
+  const std::string v2 = R"("version":"2.0")";
+  const std::string good = Gltf{}.json();
+  const std::string reads =
+      " (asset.version; this reader reads glTF 2: convert the file, e.g. "
+      "with glTF-Pipeline or Blender)";
+  for (const auto& [version, named] : {std::pair<std::string, std::string>{R"("1.0")", "1.0"},
+                                       {"1", "1"},
+                                       {R"("20.0")", "20.0"}}) {
+    std::string text = good;
+    text.replace(text.find(v2), v2.size(), R"("version":)" + version);
+    const std::string path = writeFile("v1.gltf", text);
+    EXPECT_EQ(streamError(path), path + ": glTF version " + named + reads);
+  }
+  const std::string material =
+      R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":-1}}}],)";
+  const std::string drawn = R"({"primitives":[{"attributes":{"POSITION":0},"material":0}]})";
+  for (const auto& [gltf, fault] : std::vector<std::pair<Gltf, std::string>>{
+           {Gltf{.meshes = R"({"primitives":{"attributes":{"POSITION":0}}})"},
+            "mesh 0: primitives is not a JSON array"},
+           {Gltf{.meshes = R"({"primitives":[{"attributes":[0]}]})"},
+            "mesh 0 primitive 0: attributes is not a JSON object"},
+           {Gltf{.meshes = R"({"primitives":[{"attributes":{"POSITION":"0"}}]})"},
+            "mesh 0 primitive 0: attribute POSITION is not an index (a whole number from 0)"},
+           {Gltf{.nodes = R"({"mesh":"0"})"},
+            "node 0: mesh is not an index (a whole number from 0)"},
+           {Gltf{.scenes = R"({"nodes":[-1]})"},
+            "scene 0: nodes 0 is not an index (a whole number from 0)"},
+           {Gltf{.members = material, .meshes = drawn},
+            "material 0: pbrMetallicRoughness: baseColorTexture: index is not an index (a whole "
+            "number from 0)"},
+           {Gltf{.members = R"("materials":[{"pbrMetallicRoughness":["x"]}],)", .meshes = drawn},
+            "material 0: pbrMetallicRoughness is not a JSON object"}}) {
+    const std::string path = writeFile("kinds.gltf", gltf.json());
+    EXPECT_EQ(streamError(path, withColour()), path + ": " + fault);
+  }
+  // Without colour no material is read, so none is checked: the shape reads as before.
+  EXPECT_EQ(streamAll(writeFile("nocolour.gltf", Gltf{.members = material, .meshes = drawn}.json()))
+                .size(),
+            1u);
+}
+
 TEST(GltfAttack, AnAccessorWhoseSizeOverflowsIsRefused) {
   // 3 * 2^62 + 1 elements of 12 bytes: the byte count wraps to 12.
   const std::string e =
@@ -575,9 +619,10 @@ using namespace test;
 
 namespace {
 
-// A .glb of `json` (padded) and, unless `bin` is empty, a BIN chunk of `bin`.
-std::string glbOf(std::string json, const std::string& bin) {
-  json.resize((json.size() + 3) / 4 * 4, ' ');
+// A .glb of `json` (padded, unless `pad` is false) and, unless `bin` is empty, a BIN chunk of
+// `bin`.
+std::string glbOf(std::string json, const std::string& bin, bool pad = true) {
+  if (pad) json.resize((json.size() + 3) / 4 * 4, ' ');
   std::string chunks;
   auto word = [&](uint32_t w) { chunks.append(reinterpret_cast<const char*>(&w), 4); };
   word(uint32_t(json.size())), word(0x4E4F534Au), chunks += json;
@@ -632,6 +677,24 @@ TEST(GltfAttack, AGlbWhoseLengthsLieIsRefusedByName) {
                                    "chunk of 36 bytes");
   path = writeFile("nobin.glb", glbOf(oneMeshGlbJson(36), ""));
   EXPECT_EQ(streamError(path), path + ": buffer 0: no uri, and the GLB has no BIN chunk");
+}
+
+TEST(GltfAttack, AGlbWhoseJsonChunkIsNotPaddedReadsTheBinChunkAfterIt) {
+  // trimesh's cube.glb and pins.glb: a JSON chunk of 962 bytes, the BIN chunk at byte 982. It
+  // was "no uri, and the GLB has no BIN chunk".
+  std::string json = oneMeshGlbJson(36);
+  json.resize((json.size() + 3) / 4 * 4 + 1, ' ');  // one byte past a boundary
+  const std::string path = writeFile("unpadded.glb", glbOf(json, kTriangle, false));
+  const std::vector<Triangle> read = streamAll(path);
+  const std::vector<Triangle> padded = streamAll(writeFile("padded.glb", glbOf(json, kTriangle)));
+  ASSERT_EQ(read.size(), 1u);
+  ASSERT_EQ(padded.size(), 1u);
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(read[0].v[c], padded[0].v[c]);
+  EXPECT_EQ(streamWarnings(path),
+            std::vector<std::string>{path + ": the GLB's BIN chunk starts at byte " +
+                                     std::to_string(20 + json.size()) +
+                                     ", not on a 4-byte boundary (its JSON chunk is not padded); "
+                                     "read there"});
 }
 
 TEST(GltfAttack, AnImageBufferViewOutsideItsBufferIsRefused) {
