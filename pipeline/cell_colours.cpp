@@ -167,12 +167,13 @@ class TileCellCoder {
     const CellColourSum& cell = open_[size_t(l)];
     std::vector<uint8_t>& codes = codes_[size_t(l) - 1];
     const uint64_t index = codes.size() / 3;
+    codes.resize(codes.size() + 3);  // one growth check, not three
     if (cell.known) {
       const Linear16 mean = meanOf(cell);
       const uint8_t* srgb = linear16ToSrgb8Table();
-      for (uint16_t v : mean) codes.push_back(srgb[v]);
+      uint8_t* code = &codes[3 * index];
+      code[0] = srgb[mean[0]], code[1] = srgb[mean[1]], code[2] = srgb[mean[2]];
     } else {
-      for (int k = 0; k < 3; ++k) codes.push_back(0);
       // The parent open now is the next of its level: its index is that count.
       const uint64_t parent = l == 1 ? 0 : codes_[size_t(l) - 2].size() / 3;
       unknown_[size_t(l) - 1].push_back({index, parent});

@@ -11,6 +11,9 @@
 #include <cmath>
 #include <cstdint>
 #include <vector>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "core/error.h"
 #include "core/morton.h"
@@ -69,6 +72,37 @@ class TriangleColour {
 
 // Inline, always: called for every cell of the colour walk.
 inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
+  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its
+  // call; through int64_t (x86-64's conversion to uint64_t branches). Channel by channel:
+  // an array filled in a loop goes through the stack and stalls the copy after it.
+  auto unit = [](double x) {
+    return uint64_t(int64_t((x > 0 ? std::min(x, 1.0) : 0.0) * 65535 + 0.5));
+  };
+#if defined(__SSE2__)
+  // Channels 0 and 1 (and u, v) in two lanes: each lane rounds every step as
+  // the scalar code does (a multiply, then an add: no fused multiply-add).
+  const __m128d a = _mm_set1_pd(xa), b = _mm_set1_pd(xb);
+  auto pair = [&](int q) {
+    return _mm_add_pd(_mm_add_pd(_mm_loadu_pd(base_ + q), _mm_mul_pd(_mm_loadu_pd(slopeA_ + q), a)),
+                      _mm_mul_pd(_mm_loadu_pd(slopeB_ + q), b));
+  };
+  __m128d rg = pair(0);
+  double blue = base_[2] + slopeA_[2] * xa + slopeB_[2] * xb;
+  if (texture_) {
+    const __m128d uv = pair(3);
+    double u = _mm_cvtsd_f64(uv), v = _mm_cvtsd_f64(_mm_unpackhi_pd(uv, uv));
+    if (!std::isfinite(u) || !std::isfinite(v)) u = v = 0;  // a sliver's slopes overflowed
+    const LinearRgb t = texture_->sample(u, v, level_);
+    rg = _mm_mul_pd(rg, _mm_set_pd(double(t[1]), double(t[0])));
+    blue *= t[2];
+  }
+  // The clamp of `unit` in lanes: max(x, 0) is 0 for NaN and x <= 0; min(.., 1).
+  rg = _mm_min_pd(_mm_and_pd(_mm_cmpgt_pd(rg, _mm_setzero_pd()), rg), _mm_set1_pd(1.0));
+  const __m128i units =
+      _mm_cvttpd_epi32(_mm_add_pd(_mm_mul_pd(rg, _mm_set1_pd(65535.0)), _mm_set1_pd(0.5)));
+  return {uint64_t(uint32_t(_mm_cvtsi128_si32(units))),
+          uint64_t(uint32_t(_mm_cvtsi128_si32(_mm_shuffle_epi32(units, 1)))), unit(blue)};
+#else
   double rgb[3];
   for (int k = 0; k < 3; ++k) rgb[k] = base_[k] + slopeA_[k] * xa + slopeB_[k] * xb;
   if (texture_) {
@@ -78,13 +112,8 @@ inline std::array<uint64_t, 3> TriangleColour::at(double xa, double xb) const {
     const LinearRgb t = texture_->sample(u, v, level_);
     for (int k = 0; k < 3; ++k) rgb[k] *= t[size_t(k)];
   }
-  // Clamped (NaN to 0) and rounded half up, as llround would for these values, without its
-  // call; through int64_t (x86-64's conversion to uint64_t branches). Channel by channel:
-  // an array filled in a loop goes through the stack and stalls the copy after it.
-  auto unit = [](double x) {
-    return uint64_t(int64_t((x > 0 ? std::min(x, 1.0) : 0.0) * 65535 + 0.5));
-  };
   return {unit(rgb[0]), unit(rgb[1]), unit(rgb[2])};
+#endif
 }
 
 // The pieces' sums, per voxel; added in any order, taken out sorted by key
@@ -146,7 +175,12 @@ class ColourSums {
     uint64_t brick = ~uint64_t{0};     // not a brick key
     const IndexedBrick* at = nullptr;  // null: not a voxel brick
   };
-  static constexpr size_t kRecentBricks = 256;
+  // 1024 lines (16 KiB), a brick's line by a multiplicative hash of its key:
+  // with the key's low bits, bricks 8 apart along an axis shared a line, and a
+  // row of a triangle's columns evicted its own bricks (7.4 M searches against
+  // 4.2 M for the head scan at depths 11 and 12).
+  static constexpr int kRecentBits = 10;
+  static constexpr size_t kRecentBricks = size_t{1} << kRecentBits;
   struct Pending {
     Slot* sum = nullptr;
     Slot piece;
@@ -163,7 +197,7 @@ class ColourSums {
   // The voxel's dense sum, or null where it is not a voxel of the index.
   [[gnu::always_inline]] Slot* find(uint64_t voxelKey) {
     const uint64_t brick = brickKeyOfVoxel(voxelKey);
-    RecentBrick& recent = recent_[brick & (kRecentBricks - 1)];
+    RecentBrick& recent = recent_[(brick * 0x9E3779B97F4A7C15ULL) >> (64 - kRecentBits)];
     if (recent.brick != brick) recent = {brick, search(brick)};
     if (!recent.at) return nullptr;
     const int bit = brickBitOfVoxel(voxelKey);
@@ -209,8 +243,18 @@ inline std::array<uint16_t, 3> meanColour(uint64_t weight, const uint64_t rgb[3]
     // at most 2^-37, and a q that is not an integer is at least 1/weight >
     // 2^-32 below the next one, so truncation gives the integer quotient.
     const double w = double(int64_t(weight));
-    auto quotient = [&](uint64_t x) { return uint16_t(int64_t(double(int64_t(x + half)) / w)); };
+    auto numerator = [&](uint64_t x) { return double(int64_t(x + half)); };
+#if defined(__SSE2__)
+    // Two channels in one packed division (each lane rounded as the scalar
+    // one): the divider, not the rest, bounds a tile's cell colours.
+    const __m128i q01 = _mm_cvttpd_epi32(
+        _mm_div_pd(_mm_set_pd(numerator(rgb[1]), numerator(rgb[0])), _mm_set1_pd(w)));
+    return {uint16_t(_mm_cvtsi128_si32(q01)), uint16_t(_mm_extract_epi16(q01, 2)),
+            uint16_t(int64_t(numerator(rgb[2]) / w))};
+#else
+    auto quotient = [&](uint64_t x) { return uint16_t(int64_t(numerator(x) / w)); };
     return {quotient(rgb[0]), quotient(rgb[1]), quotient(rgb[2])};
+#endif
   }
   return {uint16_t((rgb[0] + half) / weight), uint16_t((rgb[1] + half) / weight),
           uint16_t((rgb[2] + half) / weight)};
