@@ -129,11 +129,12 @@ class TileCellCoder {
     }
     open_[size_t(octantLevel)] = {.key = octant};
   }
-  // A known voxel of the open octant.
-  void addVoxel(const Linear16& colour) {
+  // The known voxels of the open octant, summed by the caller (in registers:
+  // a sum in memory per voxel waits on its own store).
+  void addVoxels(uint64_t r, uint64_t g, uint64_t b, uint64_t known) {
     CellColourSum& cell = open_.back();
-    for (int k = 0; k < 3; ++k) cell.rgb[k] += colour[size_t(k)];
-    ++cell.known;
+    cell.rgb[0] += r, cell.rgb[1] += g, cell.rgb[2] += b;
+    cell.known += known;
   }
   void closeOctant() { finish(depth_ - 1); }
 
@@ -213,15 +214,17 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<VoxelSums
         const uint64_t byte = brick.mask >> (8 * octant) & 0xff;
         if (!byte) continue;
         coder.openOctant((brick.key << 3 | uint64_t(octant)) & octantMask);
+        uint64_t r = 0, g = 0, b = 0, known = 0;
         for (uint64_t bits = byte; bits; bits &= bits - 1, ++index, triple += 3) {
           if (!sums.empty() && sums[index].weight != 0) {
             const Linear16 colour = meanColour(sums[index].weight, sums[index].rgb);
-            coder.addVoxel(colour);
-            for (int k = 0; k < 3; ++k) triple[k] = srgb[colour[size_t(k)]];
+            r += colour[0], g += colour[1], b += colour[2], ++known;
+            triple[0] = srgb[colour[0]], triple[1] = srgb[colour[1]], triple[2] = srgb[colour[2]];
           } else {
             coder.unknownVoxel(index);
           }
         }
+        coder.addVoxels(r, g, b, known);
         coder.closeOctant();
       }
   }
