@@ -68,8 +68,10 @@ class CompactLevelView {
     for (int code = 1; code < 4; ++code) {
       width_[code] = width[code];
       valueMask_[code] = width[code] >= 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
+      straddles_ = straddles_ || width[code] > 57;
     }
     if (!follows_) return;
+    followsCode_ = 3;
     belowLeaves_ = belowIsLeaves;
     if (belowIsLeaves) {
       belowSize_ = below.size() / 8;
@@ -100,9 +102,55 @@ class CompactLevelView {
   // octant; a follows child's position found through its siblings.
   uint64_t reference(uint64_t node, uint32_t header, int octant) const {
     const uint64_t value = stored(node, header, octant);
-    if (follows_ && (header >> (2 * octant) & 3) == 3) [[unlikely]]
-      return value | followsPosition(node, header, octant) << transformBits_;
+    if (follows(header, octant)) [[unlikely]] {
+      uint64_t note = 0;
+      return value | followsPosition(node, header, octant, note) << transformBits_;
+    }
     return value;
+  }
+  // Whether octant `octant`'s child follows (code 3 in a layout-1 level).
+  bool follows(uint32_t header, int octant) const {
+    return int(header >> (2 * octant) & 3) == followsCode_;
+  }
+  // The bits octant `octant`'s code stores (a follows child: its transform alone).
+  uint64_t stored(uint64_t node, uint32_t header, int octant) const {
+    const uint32_t before = header & ((1u << (2 * octant)) - 1);
+    return bitsAt(8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8],
+                  int(header >> (2 * octant) & 3));
+  }
+  // A follows child's position: the end of the earlier sibling's child that
+  // lies furthest into the level below. `note` (below kNoteLimit; 0: none)
+  // carries what an earlier call resolved for this node, and this call's
+  // on to the next: a walk that takes several follows children of one node
+  // in octant order reads each sibling's position and size once, not once
+  // per later sibling.
+  static constexpr uint64_t kNoteLimit = uint64_t{1} << 40;
+  uint64_t followsPosition(uint64_t node, uint32_t header, int octant, uint64_t& note) const {
+    // The note: the last follows child resolved, position << 4 | octant << 1
+    // | 1; its position is the furthest of the children up to its octant.
+    int from = 0;
+    uint64_t furthest = 0;
+    if ((note & 1) && int(note >> 1 & 7) < octant)
+      from = int(note >> 1 & 7) + 1, furthest = note >> 4;
+    bool any = from > 0;
+    const uint32_t before = header & ((1u << (2 * from)) - 1);
+    uint64_t bit = 8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8];
+    for (int o = from; o < octant; ++o) {
+      const int code = int(header >> (2 * o) & 3);
+      if (code == followsCode_) {
+        // Past every earlier child: it is the furthest now.
+        furthest = any ? furthest + belowBytes(furthest) : 0;  // none: refused by the validator
+        any = true;
+      } else if (code != 0) {
+        const uint64_t position = bitsAt(bit, code) >> transformBits_;
+        if (!any || position > furthest) furthest = position;
+        any = true;
+      }
+      bit += width_[code];
+    }
+    const uint64_t position = any ? furthest + belowBytes(furthest) : 0;
+    note = position < (kNoteLimit >> 4) ? position << 4 | uint64_t(octant) << 1 | 1 : 0;
+    return position;
   }
 
  private:
@@ -112,17 +160,15 @@ class CompactLevelView {
       for (int o = 0; o < 4; ++o) out[b] = uint16_t(out[b] + width[b >> (2 * o) & 3]);
     }
   }
-  // The bits octant `octant`'s code stores.
-  uint64_t stored(uint64_t node, uint32_t header, int octant) const {
-    const uint32_t before = header & ((1u << (2 * octant)) - 1);
-    const uint64_t bit = 8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8];
-    const int code = int(header >> (2 * octant) & 3);
+  // The `code`'s bits from bit `bit` of the nodes.
+  uint64_t bitsAt(uint64_t bit, int code) const {
     const uint64_t at = bit / 8, shift = bit % 8;
     uint64_t value = 0;
-    if (at + 9 <= size_) {
+    if (at + 9 <= size_) [[likely]] {
       std::memcpy(&value, base_ + at, 8);
       value >>= shift;
-      if (shift + width_[code] > 64) value |= uint64_t(base_[at + 8]) << (64 - shift);
+      // Only widths over 57 bits reach a ninth byte.
+      if (straddles_ && shift + width_[code] > 64) value |= uint64_t(base_[at + 8]) << (64 - shift);
     } else {
       for (uint64_t i = 0; i < 9 && at + i < size_; ++i) {
         const int64_t to = int64_t(8 * i) - int64_t(shift);  // where the byte's bit 0 lands
@@ -133,22 +179,6 @@ class CompactLevelView {
       }
     }
     return value & valueMask_[code];
-  }
-  // The end of the earlier sibling's child that lies furthest into the
-  // level below: the siblings' positions in octant order, a follows one
-  // from the furthest before it (at most 7 headers of the level below).
-  uint64_t followsPosition(uint64_t node, uint32_t header, int octant) const {
-    uint64_t furthest = 0;
-    bool any = false;
-    for (int o = 0; o < octant; ++o) {
-      const int code = int(header >> (2 * o) & 3);
-      if (code == 0) continue;
-      const uint64_t position = code == 3 ? (any ? furthest + belowBytes(furthest) : 0)
-                                          : stored(node, header, o) >> transformBits_;
-      if (!any || position > furthest) furthest = position;
-      any = true;
-    }
-    return any ? furthest + belowBytes(furthest) : 0;  // none: refused by the validator
   }
   // The size of the node of the level below at `position` (a leaf: 1).
   uint64_t belowBytes(uint64_t position) const {
@@ -170,6 +200,8 @@ class CompactLevelView {
   int group_ = 0, rootTransform_ = 0;
   bool follows_ = false;
   int transformBits_ = 6;
+  int followsCode_ = 4;                   // 3 in layout 1; no code is 4
+  bool straddles_ = false;                // a reference may reach a ninth byte
   std::array<uint16_t, 256> widthsOf_{};  // bits of the references of a header byte's 4 codes
   std::array<uint8_t, 4> width_{};
   std::array<uint64_t, 4> valueMask_{};

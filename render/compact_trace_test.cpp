@@ -6,11 +6,14 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <functional>
 #include <random>
 
 #include "core/symmetry.h"
 #include "formats/compact.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 #include "core/reduce.h"
@@ -55,6 +58,69 @@ std::vector<std::span<const uint8_t>> spansOf(const CompactLevels& c) {
   std::vector<std::span<const uint8_t>> out;
   for (const auto& level : c.levels) out.emplace_back(level);
   return out;
+}
+
+// A voxel set whose nodes mix children met once (fresh random content) with
+// shared ones (one pattern per size, repeated) and empty ones, at every
+// level: in layout 1 its nodes have several follows children with shared
+// ones between them.
+VoxelSet mixedVoxels(int depth, uint64_t seed) {
+  std::mt19937_64 random(seed);
+  std::vector<std::vector<uint64_t>> shared;  // shared[k]: the keys of the pattern 2^k wide
+  shared.resize(size_t(depth));
+  std::function<void(int, uint64_t, std::vector<uint64_t>&)> fill =
+      [&](int k, uint64_t base, std::vector<uint64_t>& keys) {
+        if (k == 2) {  // a brick, about an eighth set
+          const uint64_t brick = random() & random() & random();
+          for (uint64_t b = 0; b < 64; ++b)
+            if (brick >> b & 1) keys.push_back(base + b);
+          return;
+        }
+        const uint64_t childKeys = uint64_t{1} << (3 * (k - 1));  // Morton keys of a child's cube
+        for (uint64_t o = 0; o < 8; ++o) {
+          const uint64_t at = base + o * childKeys;
+          const uint64_t choice = random() % 8;
+          if (choice < 2) continue;  // empty
+          if (choice < 4) {
+            for (const uint64_t key : shared[size_t(k - 1)]) keys.push_back(at + key);
+          } else {
+            fill(k - 1, at, keys);
+          }
+        }
+      };
+  for (int k = 2; k < depth; ++k) fill(k, 0, shared[size_t(k)]);
+  std::vector<uint64_t> keys;
+  fill(depth, 0, keys);
+  return voxelSetFromKeys(depth, std::move(keys));
+}
+
+// The codes of each node of each interior level, in octant order.
+std::vector<std::pair<const CompactLevelView*, std::vector<std::pair<uint64_t, uint32_t>>>> nodesOf(
+    const std::vector<CompactLevelView>& views, const CompactLevels& levels) {
+  std::vector<std::pair<const CompactLevelView*, std::vector<std::pair<uint64_t, uint32_t>>>> out;
+  for (size_t l = 0; l + 1 < levels.levels.size(); ++l) {
+    out.push_back({&views[l], {}});
+    walkCompactNodes(
+        levels.levels[l], [](uint64_t, const char*) {},
+        [&](uint64_t at) {
+          out.back().second.push_back({at, views[l].header(at)});
+        },
+        [](uint64_t, uint64_t) {}, levels.levels[l + 1], l + 2 == levels.levels.size());
+  }
+  return out;
+}
+
+// Whether a header has two follows children with a stored one between them.
+bool sharedBetweenFollows(uint32_t header) {
+  int follows = 0;
+  bool storedAfterFollows = false;
+  for (int o = 0; o < 8; ++o) {
+    const uint32_t code = header >> (2 * o) & 3;
+    if (code == 3 && storedAfterFollows) return true;
+    if (code == 3) ++follows;
+    storedAfterFollows = storedAfterFollows || (follows > 0 && (code == 1 || code == 2));
+  }
+  return false;
 }
 
 struct Ray {
@@ -194,6 +260,43 @@ TEST(CompactTrace, RandomVoxelSetsGiveThePlainDagsHits) {
     for (uint64_t seed = 1; seed <= 2; ++seed)
       expectSameTraces(reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed))),
                        "random depth " + std::to_string(depth) + " seed " + std::to_string(seed));
+}
+
+// Nodes with several follows children and shared ones between them, under
+// both groups: their positions resolved from the note a walk keeps on its
+// stack are those found from the siblings alone, in every order the walk
+// may take the children in, and every ray hits as in the plain DAG.
+TEST(CompactTrace, SeveralFollowsChildrenOfANodeGiveThePlainDagsHits) {
+  for (uint64_t seed = 1; seed <= 2; ++seed) {
+    const Dag dag = reduceToDag(buildSvo(mixedVoxels(7, seed)));
+    for (SymmetryGroup g : kGroups) {
+      const std::string name =
+          "seed " + std::to_string(seed) + " group " + std::to_string(groupSize(g));
+      const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g));
+      const std::vector<CompactLevelView> views = compactLevelViews(spansOf(levels));
+      std::mt19937_64 random(seed);
+      size_t mixed = 0;
+      for (const auto& [view, nodes] : nodesOf(views, levels))
+        for (const auto& [at, header] : nodes) {
+          mixed += sharedBetweenFollows(header);
+          std::array<int, 8> order = {0, 1, 2, 3, 4, 5, 6, 7};
+          for (int round = 0; round < 4; ++round) {
+            if (round == 1) std::reverse(order.begin(), order.end());
+            if (round > 1) std::shuffle(order.begin(), order.end(), random);
+            uint64_t note = 0;
+            for (const int o : order) {
+              if (!view->follows(header, o)) continue;
+              const uint64_t alone = view->reference(at, header, o);
+              const uint64_t noted = view->stored(at, header, o) |
+                                     view->followsPosition(at, header, o, note) << transformBits(g);
+              ASSERT_EQ(alone, noted) << name << " node " << at << " octant " << o;
+            }
+          }
+        }
+      EXPECT_GT(mixed, 10u) << name << ": nodes with a shared child between follows children";
+    }
+    expectSameTraces(dag, "mixed seed " + std::to_string(seed));
+  }
 }
 
 TEST(CompactTrace, MeshesGiveThePlainDagsHits) {

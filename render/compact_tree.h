@@ -13,6 +13,7 @@
 #include <array>
 #include <cstdint>
 #include <span>
+#include <type_traits>
 #include <vector>
 
 #include "core/dag.h"
@@ -147,6 +148,11 @@ class CompactTreeOf {
   // kBricks says, then the group's byte (as the plain DAG's tree).
   using Ref = uint64_t;
   static constexpr int kTransformShift = 6;
+  // The tracer's masks: the real mask (bits 0-7), the header (8-23), and
+  // from bit 24 the note of its follows children resolved (childNoting).
+  using Mask = std::conditional_t<kBricks == BrickRefs::Stored, uint64_t, uint32_t>;
+  static constexpr int kNoteShift = 24;
+  static_assert(CompactLevelView::kNoteLimit <= uint64_t{1} << (64 - kNoteShift));
 
   // `levels`: the file's level sections, root first, leaves last (validated).
   CompactTreeOf(int depth, const std::vector<std::span<const uint8_t>>& levels) : depth_(depth) {
@@ -163,8 +169,8 @@ class CompactTreeOf {
   Ref root() const {
     return uint64_t(levels_[0].rootTransform() < 48 ? levels_[0].rootTransform() : 0);
   }
-  [[gnu::always_inline]] uint32_t mask(int level, Ref node) const {
-    if (level == depth_ - 1) return uint32_t(node);
+  [[gnu::always_inline]] Mask mask(int level, Ref node) const {
+    if (level == depth_ - 1) return Mask(node);
     if (level == depth_ - 2) {
       if constexpr (kBricks == BrickRefs::Moved) return nonZeroBytes(node);
       return kCompactTransformTables
@@ -177,10 +183,17 @@ class CompactTreeOf {
     const auto& move = kCompactTransformTables.moveHeaderByte[node & 63];
     const uint32_t mask = move[0][header & 0xff] | move[1][header >> 8];
     // The tracer's tree hands the header on above the mask, for child().
-    if constexpr (kBricks == BrickRefs::Stored) return mask | header << 8;
+    if constexpr (kBricks == BrickRefs::Stored) return mask | Mask(header) << 8;
     return mask;
   }
-  [[gnu::always_inline]] Ref child(int level, Ref node, uint32_t mask, int octant) const {
+  [[gnu::always_inline]] Ref child(int level, Ref node, Mask mask, int octant) const {
+    return childNoting(level, node, mask, octant, nullptr);
+  }
+  // child(), noting in *notes (the node's mask where the walk keeps it;
+  // null: nowhere) what finding a follows child resolved, so that the
+  // node's later follows children start from there.
+  [[gnu::always_inline]] Ref childNoting(int level, Ref node, Mask mask, int octant,
+                                         Mask* notes) const {
     if (level >= depth_ - 2) {
       if constexpr (kBricks == BrickRefs::Moved) return node >> (8 * octant) & 0xff;
       // The stored group the real one comes from, its voxels moved.
@@ -192,9 +205,12 @@ class CompactTreeOf {
     const CompactLevelView& view = levels_[size_t(level)];
     const uint64_t at = node >> kTransformShift;
     const int t = int(node & 63);
-    const uint32_t header = kBricks == BrickRefs::Stored ? mask >> 8 : view.header(at);
-    const uint64_t value =
-        view.reference(at, header, kCompactTransformTables.octantFrom[t][octant]);
+    const uint32_t header =
+        kBricks == BrickRefs::Stored ? uint32_t(mask >> 8 & 0xffff) : view.header(at);
+    const int from = kCompactTransformTables.octantFrom[t][octant];
+    uint64_t value = view.stored(at, header, from);
+    if (view.follows(header, from)) [[unlikely]]
+      value |= followsPosition(view, at, header, from, mask, notes) << transformBits_;
     const uint64_t stored = value & ((uint64_t{1} << transformBits_) - 1);
     const int transform = kCompactTransformTables.compose[t][stored < 48 ? stored : 0];
     const uint64_t position = value >> transformBits_;
@@ -215,6 +231,18 @@ class CompactTreeOf {
   }
 
  private:
+  // The follows child's position, through the note the mask carries (the
+  // tracer's masks: only they have room for one).
+  uint64_t followsPosition(const CompactLevelView& view, uint64_t at, uint32_t header, int octant,
+                           Mask mask, Mask* notes) const {
+    uint64_t note = 0;
+    if constexpr (kBricks == BrickRefs::Stored) note = mask >> kNoteShift;
+    const uint64_t position = view.followsPosition(at, header, octant, note);
+    if constexpr (kBricks == BrickRefs::Stored)
+      if (notes) *notes = (mask & ((Mask{1} << kNoteShift) - 1)) | note << kNoteShift;
+    return position;
+  }
+
   int depth_;
   bool empty_ = true;
   int transformBits_ = 3;

@@ -10,7 +10,11 @@
 //   bool empty() const;
 //   Ref root() const;
 //   uint32_t mask(int level, Ref node) const;  // bits 0-7; any above are the tree's own
+//                                         // (it may return a wider unsigned type)
 //   Ref child(int level, Ref node, uint32_t mask, int octant) const;  // set bits only
+//   Ref childNoting(level, node, mask, octant, Mask* notes) const;  // optional: child(), free to
+//                                         // change the tree's own bits of *notes, the node's
+//                                         // mask on the walk's stack
 //   uint64_t brick(Ref node) const;       // optional: the brick a level depth-2 Ref names
 //                                         // (without it, the Ref is the brick's mask)
 //   static uint32_t slab(Ref child);      // optional: the slab of a child 8 or more wide
@@ -89,9 +93,10 @@ template <class Tree>
 class RayWalk {
  public:
   using Ref = typename Tree::Ref;
+  using Mask = decltype(std::declval<const Tree&>().mask(0, std::declval<Ref>()));
   struct Node {
     Ref ref;
-    uint32_t mask;
+    Mask mask;
   };
   // stack[s]: the node on the path whose children are 2^s wide. Kept apart
   // from the walk, whose few scalars then stay in registers.
@@ -306,7 +311,11 @@ class RayWalk {
         return false;
       }
       const int level = depth_ - 1 - shift;
-      const Ref child = tree.child(level, node.ref, node.mask, octant);
+      Ref child;
+      if constexpr (kNotes)
+        child = tree.childNoting(level, node.ref, node.mask, octant, &stack_[size_t(shift)].mask);
+      else
+        child = tree.child(level, node.ref, node.mask, octant);
       if constexpr (kSlabs) {
         // A child 8 or more voxels wide whose voxels the ray passes by is
         // crossed like an empty one; where the ray meets their slab only
@@ -369,6 +378,11 @@ class RayWalk {
 
   // Trees whose nodes carry slabs (render/slab.h): Tree::slab(child).
   static constexpr bool kSlabs = requires(Ref ref) { Tree::slab(ref); };
+  // Trees that note in a node's mask on the stack what finding a child
+  // resolved, for its siblings (render/compact_tree.h): Tree::childNoting.
+  static constexpr bool kNotes = requires(const Tree& tree, Ref ref, Mask mask) {
+    tree.childNoting(0, ref, mask, 0, &mask);
+  };
 
   // Where the ray, from t_ to where it leaves the cube `size` wide at
   // mirrored corner c, first comes within the margin of the slab `bits`
@@ -485,7 +499,7 @@ typename RayWalk<Tree>::SharedStart sharedStart(const Tree& tree, const RayBatch
   auto ref = tree.root();
   std::array<int64_t, 3> corner{0, 0, 0};
   for (int shift = depth - 1; shift >= 0; --shift) {
-    const uint32_t mask = tree.mask(depth - 1 - shift, ref);
+    const auto mask = tree.mask(depth - 1 - shift, ref);
     shared.path[size_t(shift)] = {ref, mask};
     shared.shift = shift;
     shared.lo = corner;
