@@ -8,7 +8,8 @@
 // the batches the shaded frame traces from its primary hits, recorded once
 // and traced by each encoding on one thread; with their steps per ray, which
 // the machine's load does not move. Prints a Markdown table (docs/compact.md,
-// "Tracing in place").
+// "Tracing in place"), then one of what the compact walks read to find their
+// follows children on those shadow rays, with the walk's notes and without.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -23,7 +24,9 @@
 #include "formats/svdag.h"
 #include "pipeline/build.h"
 #include "render/compact_trace.h"
+#include "render/compact_tree.h"
 #include "render/render.h"
+#include "render/traverse.h"
 
 namespace svodag::bench {
 namespace {
@@ -42,8 +45,64 @@ Scene sceneOf(const Options& o, bool shadows) {
   return scene;
 }
 
+// The tracer's tree, counting for each follows child the walk takes the
+// siblings and headers of the level below its position takes, from the
+// node's note (CompactLevelView::followsPosition) and from the first octant.
+struct FollowsCounts {
+  uint64_t children = 0, siblings = 0, siblingsAlone = 0, headers = 0, headersAlone = 0;
+};
+class FollowsCountingTree : public detail::CompactTreeOf<detail::BrickRefs::Stored> {
+ public:
+  FollowsCountingTree(int depth, const std::vector<std::span<const uint8_t>>& levels)
+      : CompactTreeOf(depth, levels), views_(compactLevelViews(levels)) {}
+  Ref childNoting(int level, Ref node, Mask mask, int octant, Mask* notes) const {
+    if (level < depth() - 2) {
+      const CompactLevelView& view = views_[size_t(level)];
+      const uint32_t header = uint32_t(mask >> 8 & 0xffff);
+      const int stored = detail::kCompactTransformTables.octantFrom[node & 63][octant];
+      if (view.follows(header, stored)) {
+        const uint64_t note = mask >> kNoteShift;
+        const int from = (note & 1) && int(note >> 1 & 7) < stored ? int(note >> 1 & 7) + 1 : 0;
+        auto followsIn = [&](int lo) {
+          uint64_t n = 0;
+          for (int o = lo; o < stored; ++o) n += view.follows(header, o);
+          return n;
+        };
+        ++counts.children;
+        counts.siblings += uint64_t(stored - from), counts.siblingsAlone += uint64_t(stored);
+        counts.headers += followsIn(from) + 1, counts.headersAlone += followsIn(0) + 1;
+      }
+    }
+    return CompactTreeOf::childNoting(level, node, mask, octant, notes);
+  }
+  mutable FollowsCounts counts;
+
+ private:
+  std::vector<CompactLevelView> views_;
+};
+
+// The counts' row for `levels` over the shadow rays, each traced on its own from its origin.
+std::string followsRow(const SvdagContents& contents, const std::vector<ShadowBatch>& rays) {
+  const FollowsCountingTree tree(contents.dag.depth, contents.compactLevels);
+  const int64_t n = int64_t{1} << contents.dag.depth;
+  const VoxelBox grid{{0, 0, 0}, {n, n, n}};
+  uint64_t count = 0;
+  for (const ShadowBatch& batch : rays)
+    for (const auto& origin : batch.origins)
+      detail::traverse(tree, grid, origin, batch.direction, kNoLimit, 0, 0), ++count;
+  const FollowsCounts& c = tree.counts;
+  const double children = double(std::max<uint64_t>(1, c.children));
+  char row[200];
+  std::snprintf(row, sizeof row, "%.2f | %.2f / %.2f | %.2f / %.2f |",
+                double(c.children) / double(std::max<uint64_t>(1, count)),
+                double(c.headers) / children, double(c.headersAlone) / children,
+                double(c.siblings) / children, double(c.siblingsAlone) / children);
+  return row;
+}
+
 struct Entry {
   std::string label;
+  int layout = -1;  // a compact entry's
   std::unique_ptr<SvdagFile> file;
   std::unique_ptr<Tracer> tracer;
   double primary = INFINITY, shadow = INFINITY;  // best frame seconds
@@ -58,6 +117,7 @@ int run(const Options& o) {
       "| scan | grid | encoding | bytes traced | primary Mrays/cpu-s | shadow Mrays/cpu-s | "
       "primary ÷ plain | shadow ÷ plain | primary steps/ray | shadow steps/ray |\n");
   std::printf("|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::vector<std::string> follows;  // rows of the second table
   for (const std::string& scan : o.scans) {
     const std::string name = std::filesystem::path(scan).stem().string();
     for (int depth : o.depths) {
@@ -84,6 +144,7 @@ int run(const Options& o) {
         if (!std::filesystem::exists(path))
           writeCompactSvdag(path, plain.dag, group, plain.transform, plain.metadataJson, {},
                             layout);
+        entries[size_t(k + 1)].layout = layout;
         entries[size_t(k + 1)].label =
             compactEncodingName(group) + ", layout " + std::to_string(layout);
         entries[size_t(k + 1)].file = std::make_unique<SvdagFile>(SvdagFile::open(path, false));
@@ -124,9 +185,17 @@ int run(const Options& o) {
                 double(std::max<uint64_t>(1, e.primaryStats.primaryRays)),
             double(e.shadowFrame.steps) / double(std::max<uint64_t>(1, e.shadowFrame.rays)));
         std::fflush(stdout);
+        if (e.layout != compact::kLayoutFollows) continue;
+        follows.push_back("| " + name + " | " + std::to_string(1 << depth) + "³ | " + e.label +
+                          " | " + followsRow(e.file->contents(), shadowRays));
       }
     }
   }
+  std::printf(
+      "\n| scan | grid | encoding | follows children per shadow ray | headers read per follows "
+      "child, notes / alone | siblings read per follows child, notes / alone |\n");
+  std::printf("|---|---|---|---:|---:|---:|\n");
+  for (const std::string& row : follows) std::printf("%s\n", row.c_str());
   return 0;
 }
 
