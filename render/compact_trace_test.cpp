@@ -94,7 +94,7 @@ VoxelSet mixedVoxels(int depth, uint64_t seed) {
   return voxelSetFromKeys(depth, std::move(keys));
 }
 
-// The codes of each node of each interior level, in octant order.
+// Each interior level's view, with its nodes' byte offsets and headers in stored order.
 std::vector<std::pair<const CompactLevelView*, std::vector<std::pair<uint64_t, uint32_t>>>> nodesOf(
     const std::vector<CompactLevelView>& views, const CompactLevels& levels) {
   std::vector<std::pair<const CompactLevelView*, std::vector<std::pair<uint64_t, uint32_t>>>> out;
@@ -110,7 +110,7 @@ std::vector<std::pair<const CompactLevelView*, std::vector<std::pair<uint64_t, u
   return out;
 }
 
-// Whether a header has two follows children with a stored one between them.
+// Whether a header has two follows children with a stored (shared) one between them.
 bool sharedBetweenFollows(uint32_t header) {
   int follows = 0;
   bool storedAfterFollows = false;
@@ -264,8 +264,9 @@ TEST(CompactTrace, RandomVoxelSetsGiveThePlainDagsHits) {
 
 // Nodes with several follows children and shared ones between them, under
 // both groups: their positions resolved from the note a walk keeps on its
-// stack are those found from the siblings alone, in every order the walk
-// may take the children in, and every ray hits as in the plain DAG.
+// stack are those found from the siblings alone, the children taken in
+// ascending, descending and shuffled octant order, and every ray hits as
+// in the plain DAG.
 TEST(CompactTrace, SeveralFollowsChildrenOfANodeGiveThePlainDagsHits) {
   for (uint64_t seed = 1; seed <= 2; ++seed) {
     const Dag dag = reduceToDag(buildSvo(mixedVoxels(7, seed)));
