@@ -273,7 +273,9 @@ TEST(CompactTrace, SeveralFollowsChildrenOfANodeGiveThePlainDagsHits) {
     for (SymmetryGroup g : kGroups) {
       const std::string name =
           "seed " + std::to_string(seed) + " group " + std::to_string(groupSize(g));
-      const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g));
+      // Layout 1 on every level: follows children wherever they can be.
+      const CompactLevels levels =
+          encodeCompact(symmetricDagOf(dag.view(), g), compact::kLayoutFollows);
       const std::vector<CompactLevelView> views = compactLevelViews(spansOf(levels));
       std::mt19937_64 random(seed);
       size_t mixed = 0;
