@@ -185,7 +185,8 @@ int run(const Options& o) {
                 double(std::max<uint64_t>(1, e.primaryStats.primaryRays)),
             double(e.shadowFrame.steps) / double(std::max<uint64_t>(1, e.shadowFrame.rays)));
         std::fflush(stdout);
-        if (e.layout != compact::kLayoutFollows) continue;
+        // The writer's files (follows children), not layout 0's nor the plain DAG.
+        if (e.layout < 0 || e.layout == compact::kLayoutWidths) continue;
         follows.push_back("| " + name + " | " + std::to_string(1 << depth) + "³ | " + e.label +
                           " | " + followsRow(e.file->contents(), shadowRays));
       }
