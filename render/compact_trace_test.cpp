@@ -174,8 +174,9 @@ void expectSameHit(const RayHit& plain, const RayHit& compact, const std::string
 void expectSameTraces(const Dag& dag, const std::string& what) {
   const auto plain = makeDagTracer(dag.view());
   const std::vector<Ray> rays = testRays(dag.depth, uint64_t(dag.depth) * 7919 + dag.leaves.size());
-  // Both layouts: the writer's (follows children) and that of files written before it.
-  for (int layout : {compact::kLayoutFollows, compact::kLayoutWidths})
+  // Every layout: the writer's per-level choice (1 or 2 per level), layout 1
+  // on every level and layout 0, as files written before them have.
+  for (int layout : {compact::kLayoutPerLevel, compact::kLayoutFollows, compact::kLayoutWidths})
     for (SymmetryGroup g : kGroups) {
       const CompactLevels levels = encodeCompact(symmetricDagOf(dag.view(), g), layout);
       const std::string name =
@@ -326,14 +327,20 @@ TEST(CompactTrace, ACompactFileRendersThePlainFilesPicture) {
   scene.effects.shadowSun = Vec3{0.3, 1, 0.2};
   scene.threads = 2;
   const Image expected = render(*makeFileTracer(plainFile.contents()), transform, scene);
-  // A file of layout 0 (written before layout 1) opens in place, validated, and gives it too.
-  for (int layout : {compact::kLayoutFollows, compact::kLayoutWidths})
+  // Files of layout 0 and layout 1 on every level (written before the
+  // per-level choice) open in place, validated, and give it too.
+  for (int layout : {compact::kLayoutPerLevel, compact::kLayoutFollows, compact::kLayoutWidths})
     for (SymmetryGroup g : kGroups) {
       const std::string path = scratch("compact.svdag");
       writeCompactSvdag(path, dag.view(), g, transform, "{}", {}, layout);
       const SvdagFile file = SvdagFile::open(path, false);
       ASSERT_FALSE(file.contents().compactLevels.empty());
-      EXPECT_EQ(file.contents().compactLevels[0][compact::kLayoutByte], layout);
+      const int rootLayout = file.contents().compactLevels[0][compact::kLayoutByte];
+      if (layout == compact::kLayoutPerLevel)
+        EXPECT_TRUE(rootLayout == compact::kLayoutFollows ||
+                    rootLayout == compact::kLayoutWidthsInParentOrder);
+      else
+        EXPECT_EQ(rootLayout, layout);
       const Image image = render(*makeFileTracer(file.contents()), transform, scene);
       EXPECT_EQ(image.rgb, expected.rgb) << groupSize(g) << " layout " << layout;
       EXPECT_EQ(image.depth, expected.depth) << groupSize(g) << " layout " << layout;
