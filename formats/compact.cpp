@@ -363,11 +363,11 @@ void CompactStructure::checkPrefix(int level, std::span<const uint8_t> bytes) {
   const int layout = bytes[compact::kLayoutByte];
   if (layout != compact::kLayoutWidths && layout != compact::kLayoutFollows &&
       layout != compact::kLayoutWidthsInParentOrder)
-    fail(level, "layout " + std::to_string(layout) + " is unknown (0, 1 or 2)");
+    fail(level, "byte 5: layout " + std::to_string(layout) + " is unknown (0, 1 or 2)");
   if (level == 0) layout_ = layout;
   // Layout 0's once-runs are in canonical order, the others' in parent order: never mixed.
   if ((layout == compact::kLayoutWidths) != (layout_ == compact::kLayoutWidths))
-    fail(level, "layout " + std::to_string(layout) + " beside the root level's layout " +
+    fail(level, "byte 5: layout " + std::to_string(layout) + " beside the root level's layout " +
                     std::to_string(layout_) + " (layout 0 stands on every level or on none)");
   const bool widthsOk = layout == compact::kLayoutFollows
                             ? 1 <= bytes[0] && bytes[0] < bytes[1] &&
@@ -375,16 +375,18 @@ void CompactStructure::checkPrefix(int level, std::span<const uint8_t> bytes) {
                             : 1 <= bytes[0] && bytes[0] < bytes[1] && bytes[1] < bytes[2] &&
                                   bytes[2] <= compact::kMaxReferenceBits;
   if (!widthsOk)
-    fail(level, "reference widths " + std::to_string(bytes[0]) + ", " + std::to_string(bytes[1]) +
-                    ", " + std::to_string(bytes[2]) +
+    fail(level, "bytes 0-2: reference widths " + std::to_string(bytes[0]) + ", " +
+                    std::to_string(bytes[1]) + ", " + std::to_string(bytes[2]) +
                     (layout == compact::kLayoutFollows
-                         ? " are not two increasing within 1..64 bits and a 0 (layout 1)"
-                         : " are not increasing within 1..64 bits"));
+                         ? " are not two increasing within 1..64 bits and a 0 (byte 5: layout 1)"
+                         : " are not increasing within 1..64 bits (byte 5: layout " +
+                               std::to_string(layout) + ")"));
   if (level == 0) group_ = bytes[3];
   if (group_ != int(SymmetryGroup::Reflections) && group_ != int(SymmetryGroup::Full))
-    fail(level, "symmetry group of " + std::to_string(group_) + " transforms is unknown (8 or 48)");
-  if (bytes[3] != group_) fail(level, "symmetry group differs from the root level's");
-  if (level > 0 && bytes[4] != 0) fail(level, "a root transform below the root level");
+    fail(level, "byte 3: symmetry group of " + std::to_string(group_) +
+                    " transforms is unknown (8 or 48)");
+  if (bytes[3] != group_) fail(level, "byte 3: symmetry group differs from the root level's");
+  if (level > 0 && bytes[4] != 0) fail(level, "byte 4: a root transform below the root level");
   for (int b = compact::kLayoutByte + 1; b < 8; ++b)
     if (bytes[b] != 0) fail(level, "prefix byte " + std::to_string(b) + " is not zero");
   // A walk composes it with the transforms below: out of the group it would index past them.

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <set>
 #include <xxhash.h>
 
 #include "core/error.h"
@@ -143,7 +144,7 @@ TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
     CompactLevels bad = good;
     bad.levels[0][3] = 48;  // the root says 48, the other levels 8
     EXPECT_EQ(parseError(sealedFile(6, bad, voxels, 8)),
-              "test.svdag: level 1: symmetry group differs from the root level's");
+              "test.svdag: level 1: byte 3: symmetry group differs from the root level's");
   }
   {
     CompactLevels bad = good;
@@ -205,36 +206,37 @@ TEST(CompactFile, EachStructuralFaultReadsTheSameInAFileAndABuffer) {
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1].resize(4); }),
             "test.svdag: level 1: shorter than its 8-byte prefix");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][1] = c.levels[1][0]; }),
-            "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
-                std::to_string(good.levels[1][0]) + ", " + std::to_string(good.levels[1][2]) +
-                " are not two increasing within 1..64 bits and a 0 (layout 1)");
+            "test.svdag: level 1: bytes 0-2: reference widths " +
+                std::to_string(good.levels[1][0]) + ", " + std::to_string(good.levels[1][0]) +
+                ", " + std::to_string(good.levels[1][2]) +
+                " are not two increasing within 1..64 bits and a 0 (byte 5: layout 1)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][2] = 30; }),
-            "test.svdag: level 1: reference widths " + std::to_string(good.levels[1][0]) + ", " +
-                std::to_string(good.levels[1][1]) +
-                ", 30 are not two increasing within 1..64 bits and a 0 (layout 1)");
+            "test.svdag: level 1: bytes 0-2: reference widths " +
+                std::to_string(good.levels[1][0]) + ", " + std::to_string(good.levels[1][1]) +
+                ", 30 are not two increasing within 1..64 bits and a 0 (byte 5: layout 1)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][5] = 3; }),
-            "test.svdag: level 1: layout 3 is unknown (0, 1 or 2)");
+            "test.svdag: level 1: byte 5: layout 3 is unknown (0, 1 or 2)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][5] = 0; }),
-            "test.svdag: level 2: layout 0 beside the root level's layout 1 (layout 0 stands on "
-            "every level or on none)");
+            "test.svdag: level 2: byte 5: layout 0 beside the root level's layout 1 (layout 0 "
+            "stands on every level or on none)");
   {
     // Layout 2 beside layout 0: both code three widths, but their once-runs' orders differ.
     CompactLevels zero = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Reflections),
                                        compact::kLayoutWidths);
     zero.levels[2][5] = compact::kLayoutWidthsInParentOrder;
     EXPECT_EQ(faultOf(zero),
-              "test.svdag: level 2: layout 2 beside the root level's layout 0 (layout 0 stands "
-              "on every level or on none)");
+              "test.svdag: level 2: byte 5: layout 2 beside the root level's layout 0 (layout 0 "
+              "stands on every level or on none)");
   }
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][8] |= 3; }),  // node 0's octant 0: 3
             "test.svdag: level 1: node at byte 0: its first child follows (code 3), but follows "
             "no sibling");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][3] = 7; }),
-            "test.svdag: level 0: symmetry group of 7 transforms is unknown (8 or 48)");
+            "test.svdag: level 0: byte 3: symmetry group of 7 transforms is unknown (8 or 48)");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[2][3] = 48; }),
-            "test.svdag: level 2: symmetry group differs from the root level's");
+            "test.svdag: level 2: byte 3: symmetry group differs from the root level's");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][4] = 1; }),
-            "test.svdag: level 1: a root transform below the root level");
+            "test.svdag: level 1: byte 4: a root transform below the root level");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[1][6] = 1; }),
             "test.svdag: level 1: prefix byte 6 is not zero");
   EXPECT_EQ(with([](CompactLevels& c) { c.levels[0][4] = 8; }),
@@ -400,6 +402,30 @@ TEST(CompactFile, AFileMixingLayoutsReadsByPrefixAndWhole) {
                                                     sections.begin() + levels.levels.size());
   EXPECT_EQ(decodeCompactDag(9, spans), decodeDag(dag.view()));
   EXPECT_EQ(countCompactTree(9, spans).svoNodesPerLevel, countTree(dag.view()).svoNodesPerLevel);
+}
+
+// attackl2 (docs/robustness.md, "Attack on per-level layouts"): a level's
+// layout byte changed in a file of layouts 1 and 2 is refused naming the
+// level and byte 5, whichever fault the prefix shows first.
+TEST(CompactFile, AChangedLayoutByteNamesItsLevelAndByte) {
+  const Dag dag = randomDag(9, 6);
+  const CompactLevels good = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));
+  const uint64_t voxels = countTree(dag.view()).voxels;
+  std::set<int> layouts;
+  for (int l = 0; l + 1 < int(good.levels.size()); ++l) {
+    const int layout = good.levels[size_t(l)][compact::kLayoutByte];
+    layouts.insert(layout);
+    for (const int to : {0, 1, 2, 3}) {
+      if (to == layout) continue;
+      CompactLevels bad = good;
+      bad.levels[size_t(l)][compact::kLayoutByte] = uint8_t(to);
+      const std::string fault = parseError(sealedFile(9, bad, voxels, 48));
+      const std::string place = "test.svdag: level " + std::to_string(l) + ": byte";
+      EXPECT_EQ(fault.substr(0, place.size()), place) << fault;
+      EXPECT_NE(fault.find("byte 5: layout " + std::to_string(to)), std::string::npos) << fault;
+    }
+  }
+  EXPECT_EQ(layouts, (std::set<int>{compact::kLayoutFollows, compact::kLayoutWidthsInParentOrder}));
 }
 
 }  // namespace svodag

@@ -124,18 +124,19 @@ TEST(Compact, HostileBuffersAreRefusedWithTheirPlace) {
   {
     auto bad = good;
     bad[level1 + 1] = bad[level1];  // widths not increasing
-    EXPECT_NE(faultOf(bad).find("x.bin: level 1: reference widths"), std::string::npos)
+    EXPECT_NE(faultOf(bad).find("x.bin: level 1: bytes 0-2: reference widths"), std::string::npos)
         << faultOf(bad);
   }
   {
     auto bad = good;
     bad[level1 + 3] = 48;
-    EXPECT_EQ(faultOf(bad), "x.bin: level 1: symmetry group differs from the root level's");
+    EXPECT_EQ(faultOf(bad), "x.bin: level 1: byte 3: symmetry group differs from the root level's");
   }
   {
     auto bad = good;
     bad[table + 3] = 7;
-    EXPECT_EQ(faultOf(bad), "x.bin: level 0: symmetry group of 7 transforms is unknown (8 or 48)");
+    EXPECT_EQ(faultOf(bad),
+              "x.bin: level 0: byte 3: symmetry group of 7 transforms is unknown (8 or 48)");
   }
   {
     auto bad = good;

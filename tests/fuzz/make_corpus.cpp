@@ -327,19 +327,25 @@ int main(int argc, char** argv) {
             "make_corpus: valid-compact-48.svdag does not mix layouts 1 and 2");
     }
 
+    // attackl2: the writer's layout-2 level (5) given layout 1: its three widths are named.
+    add("bad-compact-layout-1-on-widths.svdag",
+        editItem<uint8_t>(chosen, 5, 5, [](uint8_t& v) { v = 1; }),
+        "level 5: bytes 0-2: reference widths 4, 8, 10 are not two increasing within 1..64 bits "
+        "and a 0 (byte 5: layout 1)");
+
     // The layouts' faults (docs/format.md, section 14), in the 48 files:
     // levels 0-5 in sections 0-5, the leaves in section 6; those of layout 1
     // in the file of layout 1 on every level.
     const Bytes good = readFile(c48one.string());
     add("bad-compact-layout-3.svdag", editItem<uint8_t>(good, 1, 5, [](uint8_t& v) { v = 3; }),
-        "level 1: layout 3 is unknown (0, 1 or 2)");
+        "level 1: byte 5: layout 3 is unknown (0, 1 or 2)");
     add("bad-compact-layout-mixed.svdag", editItem<uint8_t>(good, 2, 5, [](uint8_t& v) { v = 0; }),
-        "level 2: layout 0 beside the root level's layout 1 (layout 0 stands on every level or "
-        "on none)");
+        "level 2: byte 5: layout 0 beside the root level's layout 1 (layout 0 stands on every "
+        "level or on none)");
     add("bad-compact-layout-2-beside-0.svdag",
         editItem<uint8_t>(readFile(c48old.string()), 2, 5, [](uint8_t& v) { v = 2; }),
-        "level 2: layout 2 beside the root level's layout 0 (layout 0 stands on every level or "
-        "on none)");
+        "level 2: byte 5: layout 2 beside the root level's layout 0 (layout 0 stands on every "
+        "level or on none)");
     {
       // Layout 2 on every level: well formed, but not the writer's choice where 1 takes fewer bits.
       const std::filesystem::path c48two = dir / "layout-2.tmp";
