@@ -38,6 +38,14 @@ Dag randomDag(int depth, uint64_t seed) {
   return reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed)));
 }
 
+// The file's bytes in 8-byte words: aligned as a mapped file is, which the
+// prefix reader's section views may assume.
+std::vector<uint64_t> alignedCopy(const std::vector<uint8_t>& file) {
+  std::vector<uint64_t> aligned((file.size() + 7) / 8);
+  std::memcpy(aligned.data(), file.data(), file.size());
+  return aligned;
+}
+
 // Compact levels written with valid checksums, whatever their content:
 // what a hostile or broken writer could make.
 std::vector<uint8_t> sealedFile(int depth, const CompactLevels& levels, uint64_t voxels,
@@ -332,19 +340,12 @@ TEST(CompactFile, APrefixChecksTheReferencesIntoEachLevelItReads) {
   const uint64_t node = ref.node;
   setReference(bad.levels[1], ref, uint64_t{1} << 6);  // byte 1 of level 2: inside its first node
   const std::vector<uint8_t> file = sealedFile(9, bad, countTree(dag.view()).voxels, 48);
-  std::vector<uint64_t> aligned((file.size() + 7) / 8);
-  std::memcpy(aligned.data(), file.data(), file.size());
+  const std::vector<uint64_t> aligned = alignedCopy(file);
   const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()),
                                        file.size());
 
   SvdagPrefix prefix(bytes.first(sizeof(svdag::FileHeader)), bytes.size(), "test.svdag");
-  prefix.readTable(bytes.subspan(svdag::kTableOffset, prefix.tableEnd() - svdag::kTableOffset));
-  std::vector<std::span<const uint8_t>> sections;
-  for (int i = 0; i < prefix.sectionCount(); ++i) {
-    prefix.checkEntry(i);
-    const uint64_t from = prefix.previousEnd(i);
-    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
-  }
+  const std::vector<std::span<const uint8_t>> sections = checkSections(prefix, bytes);
   prefix.addLevels(std::span(sections).first(2));
   EXPECT_EQ(prefix.levelsAdded(), 2);
   const std::string fault = "test.svdag: level 1: node at byte " + std::to_string(node) +
@@ -381,18 +382,11 @@ TEST(CompactFile, AFileMixingLayoutsReadsByPrefixAndWhole) {
   ASSERT_TRUE(followsAboveWidths);
   const std::vector<uint8_t> file = sealedFile(9, levels, countTree(dag.view()).voxels, 48);
   EXPECT_EQ(parseError(file), "");
-  std::vector<uint64_t> aligned((file.size() + 7) / 8);
-  std::memcpy(aligned.data(), file.data(), file.size());
+  const std::vector<uint64_t> aligned = alignedCopy(file);
   const std::span<const uint8_t> bytes(reinterpret_cast<const uint8_t*>(aligned.data()),
                                        file.size());
   SvdagPrefix prefix(bytes.first(sizeof(svdag::FileHeader)), bytes.size(), "test.svdag");
-  prefix.readTable(bytes.subspan(svdag::kTableOffset, prefix.tableEnd() - svdag::kTableOffset));
-  std::vector<std::span<const uint8_t>> sections;
-  for (int i = 0; i < prefix.sectionCount(); ++i) {
-    prefix.checkEntry(i);
-    const uint64_t from = prefix.previousEnd(i);
-    sections.push_back(prefix.checkSection(i, bytes.subspan(from, prefix.sectionEnd(i) - from)));
-  }
+  const std::vector<std::span<const uint8_t>> sections = checkSections(prefix, bytes);
   for (int l = 0; l < int(levels.levels.size()); ++l) {
     prefix.addLevels(std::span(sections).subspan(size_t(l), 1));
     EXPECT_EQ(prefix.levelsAdded(), l + 1);
