@@ -1178,6 +1178,11 @@ void compactSpilling(int from, const std::vector<LevelSource>& plain,
   out.peakBytes = std::max(out.peakBytes, space.peak + kSpillFixedBytes);
 }
 
+// A plain level's 32-bit words, in memory or in its file.
+uint64_t wordsOf(const LevelSource& level) {
+  return (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
+}
+
 // At least what the in-memory path's vectors would hold at once while it
 // reduces plain level g, were every node of it its own class (classes are
 // fewer, never more), given what it holds of the levels below: the map
@@ -1189,7 +1194,7 @@ void compactSpilling(int from, const std::vector<LevelSource>& plain,
 uint64_t levelBound(const LevelSource& level, uint64_t mapBytes, uint64_t waitingNodes,
                     uint64_t waitingBytes, uint64_t referenceBytes) {
   const uint64_t p = level.nodes;
-  const uint64_t w = (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
+  const uint64_t w = wordsOf(level);
   const uint64_t folded = 21 * p + 8 * (w > p ? w - p : 0);
   const uint64_t common = mapBytes + waitingBytes + referenceBytes + 5 * p + w / 4 + folded + 4096;
   const uint64_t table = 8 * std::bit_ceil(std::max<uint64_t>(1024, 4 * p / 3 + 4));
@@ -1204,7 +1209,7 @@ uint64_t levelBound(const LevelSource& level, uint64_t mapBytes, uint64_t waitin
 uint64_t spillDiskBound(const std::vector<LevelSource>& plain) {
   uint64_t most = 0;
   for (const LevelSource& level : plain) {
-    const uint64_t words = (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
+    const uint64_t words = wordsOf(level);
     most = std::max(most, 2 * (sizeof(FoldRecord) * level.nodes +
                                (sizeof(ChildReference) + sizeof(ResolvedChild)) * words));
   }
