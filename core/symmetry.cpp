@@ -369,10 +369,6 @@ std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
   return stabs;
 }
 
-std::string levelName(const SymDag& dag, int l) {
-  return l == dag.levelCount() - 1 ? "leaf level" : "level " + std::to_string(l);
-}
-
 std::string structureFault(const SymDag& dag) {
   const int G = groupSize(dag.group);
   if (dag.group != SymmetryGroup::Reflections && dag.group != SymmetryGroup::Full)
@@ -636,20 +632,32 @@ Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
   return out;
 }
 
-std::string findSymmetricMinimalityFault(const SymDag& dag) {
-  if (std::string fault = structureFault(dag); !fault.empty()) return fault;
+SymmetryFault symmetricMinimalityFault(const SymDag& dag) {
+  if (std::string fault = structureFault(dag); !fault.empty()) return {.text = fault};
   const int G = groupSize(dag.group);
   const int levels = dag.levelCount();
+  // A fault at node i of level l: "level l: node i " + what (leaves: "leaf level: leaf i ").
+  const auto at = [&](int l, uint64_t i, const std::string& what, bool unsorted = false) {
+    const std::string node =
+        l + 1 == levels ? "leaf level: leaf " : "level " + std::to_string(l) + ": node ";
+    return SymmetryFault{.text = node + std::to_string(i) + " " + what,
+                         .level = l,
+                         .node = i,
+                         .what = what,
+                         .unsorted = unsorted};
+  };
   for (size_t i = 0; i < dag.leaves.size(); ++i) {
-    const std::string leaf = "leaf level: leaf " + std::to_string(i);
-    if (dag.leaves[i] == 0) return leaf + " is empty";
+    if (dag.leaves[i] == 0) return at(levels - 1, i, "is empty");
     if (i > 0 && dag.leaves[i - 1] >= dag.leaves[i])
-      return leaf + " is not after leaf " + std::to_string(i - 1) +
-             " (levels must be sorted and hold no two equal nodes)";
+      return at(levels - 1, i,
+                "is not after leaf " + std::to_string(i - 1) +
+                    " (levels must be sorted and hold no two equal nodes)",
+                true);
     for (int g = 1; g < G; ++g)
       if (transformBrick(g, dag.leaves[i]) < dag.leaves[i])
-        return leaf + " is not the least of its class (transform " + std::to_string(g) +
-               " gives a smaller brick)";
+        return at(levels - 1, i,
+                  "is not the least of its class (transform " + std::to_string(g) +
+                      " gives a smaller brick)");
   }
   const std::vector<std::vector<uint64_t>> stabs = stabilizers(dag);
   for (int l = levels - 2; l >= 0; --l) {
@@ -658,35 +666,41 @@ std::string findSymmetricMinimalityFault(const SymDag& dag) {
         l + 2 == levels ? dag.leaves.size() : dag.interior[l + 1].nodeCount(), false);
     NodeKey previous{};
     for (uint64_t i = 0; i < level.nodeCount(); ++i) {
-      const std::string node = "level " + std::to_string(l) + ": node " + std::to_string(i);
       const SymChild* kids = &level.children[level.firstChild[i]];
       for (int c = 0, n = std::popcount(level.masks[i]); c < n; ++c) {
         referenced[kids[c].node] = true;
         if (normalizedTransform(kids[c].transform, stabs[l + 1][kids[c].node]) != kids[c].transform)
-          return node + ": transform " + std::to_string(kids[c].transform) +
-                 " of a child is not the least that gives that child (the child is symmetric)";
+          return at(l, i,
+                    "has a child whose transform " + std::to_string(kids[c].transform) +
+                        " is not the least that gives that child (the child is "
+                        "symmetric)");
       }
       const NodeKey own = keyOf(level.masks[i], kids);
       for (int g = 1; g < G; ++g)
         if (tables().mask[g][level.masks[i]] <= level.masks[i] &&
             transformedKey(g, level.masks[i], kids,
                            [&](int slot) { return stabs[l + 1][kids[slot].node]; }) < own)
-          return node + " is not the least of its class (transform " + std::to_string(g) +
-                 " gives a smaller node)";
+          return at(l, i,
+                    "is not the least of its class (transform " + std::to_string(g) +
+                        " gives a smaller node)");
       if (i > 0 && !(previous < own))
-        return node + " is not after node " + std::to_string(i - 1) +
-               " (levels must be sorted and hold no two equal nodes)";
+        return at(l, i,
+                  "is not after node " + std::to_string(i - 1) +
+                      " (levels must be sorted and hold no two equal nodes)",
+                  true);
       previous = own;
     }
     for (size_t i = 0; i < referenced.size(); ++i)
-      if (!referenced[i])
-        return levelName(dag, l + 1) + ": " + (l + 2 == levels ? "leaf " : "node ") +
-               std::to_string(i) + " is never referenced";
+      if (!referenced[i]) return at(l + 1, i, "is never referenced");
   }
   if (normalizedTransform(dag.rootTransform, stabs[0][0]) != dag.rootTransform)
-    return "root transform " + std::to_string(dag.rootTransform) +
-           " is not the least that gives the voxels";
+    return {.text = "root transform " + std::to_string(dag.rootTransform) +
+                    " is not the least that gives the voxels"};
   return {};
+}
+
+std::string findSymmetricMinimalityFault(const SymDag& dag) {
+  return symmetricMinimalityFault(dag).text;
 }
 
 }  // namespace svodag

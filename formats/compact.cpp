@@ -542,8 +542,12 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
   dag.rootTransform = levels[0][4];
   dag.interior.resize(count - 1);
   std::vector<uint32_t> canonicalOf(storedLeaves.size());
+  // Each level's stored index of its k-th node in canonical order: a fault
+  // the canonical check finds is named by the node's byte.
+  std::vector<std::vector<uint32_t>> storedOf(count);
   {
-    std::vector<uint32_t> byMask(storedLeaves.size());
+    std::vector<uint32_t>& byMask = storedOf.back();
+    byMask.resize(storedLeaves.size());
     std::iota(byMask.begin(), byMask.end(), 0u);
     std::stable_sort(byMask.begin(), byMask.end(),
                      [&](uint32_t a, uint32_t b) { return storedLeaves[a] < storedLeaves[b]; });
@@ -560,7 +564,8 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
       for (int s = 0, n = std::popcount(p.mask); s < n; ++s)
         keys[i][1 + s] = uint64_t(canonicalOf[p.kids[s].node]) << 8 | p.kids[s].transform;
     }
-    std::vector<uint32_t> byKey(keys.size());
+    std::vector<uint32_t>& byKey = storedOf[size_t(l)];
+    byKey.resize(keys.size());
     std::iota(byKey.begin(), byKey.end(), 0u);
     std::stable_sort(byKey.begin(), byKey.end(),
                      [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
@@ -580,8 +585,21 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
       level.firstChild.push_back(level.children.size());
     }
   }
-  if (std::string fault = findSymmetricMinimalityFault(dag); !fault.empty())
-    fail(name, -1, count, "not canonical: " + fault);
+  if (const SymmetryFault fault = symmetricMinimalityFault(dag); !fault.text.empty()) {
+    if (fault.level < 0) fail(name, -1, count, "not canonical: " + fault.text);
+    const auto nodeAt = [&](uint64_t canonical) {
+      const uint32_t stored = storedOf[size_t(fault.level)][canonical];
+      return fault.level + 1 == count
+                 ? "leaf " + std::to_string(stored) + " (byte " + std::to_string(8 * uint64_t(stored)) + ")"
+                 : "node at byte " + std::to_string(starts[size_t(fault.level)][stored]);
+    };
+    // Sorted here, a node not after the one before it is equal to it.
+    fail(name, fault.level, count,
+         nodeAt(fault.node) + ": not canonical: " +
+             (fault.unsorted ? "equal to " + nodeAt(fault.node - 1) +
+                                   " (a level holds no two equal nodes)"
+                             : fault.what));
+  }
 
   // What is left is the layout: the order of the nodes, the widths and the
   // codes. It is canonical exactly when the writer gives the same bytes.

@@ -136,6 +136,54 @@ TEST(CompactFile, EveryFlippedByteIsAClearError) {
   testing::expectEveryFlipRefused(bytes);
 }
 
+// A fault only the canonical check finds names the leaf and its byte in the
+// file's stored order, not its place in the checker's sorted copy.
+TEST(CompactFile, ANonCanonicalLeafIsNamedByItsStoredIndexAndByte) {
+  const Dag dag = randomDag(6, 3);
+  const uint64_t voxels = countTree(dag.view()).voxels;
+  const CompactLevels good = encodeCompact(symmetricDagOf(dag.view(), SymmetryGroup::Full));
+  ASSERT_EQ(parseError(sealedFile(6, good, voxels, 48)), "");
+  const std::vector<uint8_t>& leaves = good.levels.back();
+  const auto leafAt = [](const std::vector<uint8_t>& bytes, size_t i) {
+    uint64_t mask = 0;
+    for (int b = 7; b >= 0; --b) mask = mask << 8 | bytes[8 * i + size_t(b)];
+    return mask;
+  };
+  const size_t count = leaves.size() / 8;
+  ASSERT_GE(count, 3u);
+  std::set<uint64_t> masks;
+  for (size_t i = 0; i < count; ++i) masks.insert(leafAt(leaves, i));
+  // The last stored leaf made another member of its class: no longer its least.
+  const size_t last = count - 1;
+  const uint64_t own = leafAt(leaves, last);
+  int moved = 0;
+  for (int g = 1; g < 48 && !moved; ++g)
+    if (transformBrick(g, own) != own && !masks.count(transformBrick(g, own))) moved = g;
+  ASSERT_NE(moved, 0);
+  const uint64_t other = transformBrick(moved, own);
+  int smaller = 0;
+  for (int g = 1; g < 48 && !smaller; ++g)
+    if (transformBrick(g, other) < other) smaller = g;
+  {
+    CompactLevels bad = good;
+    for (int b = 0; b < 8; ++b) bad.levels.back()[8 * last + size_t(b)] = uint8_t(other >> 8 * b);
+    EXPECT_EQ(parseError(sealedFile(6, bad, voxels, 48)),
+              "test.svdag: leaf level 4: leaf " + std::to_string(last) + " (byte " +
+                  std::to_string(8 * last) +
+                  "): not canonical: is not the least of its class (transform " +
+                  std::to_string(smaller) + " gives a smaller brick)");
+  }
+  {
+    // The last stored leaf made a copy of the first: named with the one it equals.
+    CompactLevels bad = good;
+    std::copy_n(leaves.begin(), 8, bad.levels.back().begin() + 8 * last);
+    EXPECT_EQ(parseError(sealedFile(6, bad, voxels, 48)),
+              "test.svdag: leaf level 4: leaf " + std::to_string(last) + " (byte " +
+                  std::to_string(8 * last) +
+                  "): not canonical: equal to leaf 0 (byte 0) (a level holds no two equal nodes)");
+  }
+}
+
 TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
   const Dag dag = randomDag(6, 3);
   const uint64_t voxels = countTree(dag.view()).voxels;
@@ -164,7 +212,7 @@ TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
     CompactLevels bad = good;
     bad.levels.back()[0] ^= 1;  // a leaf changed
     EXPECT_NE(parseError(sealedFile(6, bad, voxels, 8))
-                  .find("test.svdag: compact DAG: not canonical: leaf level"),
+                  .find("test.svdag: leaf level 4: leaf "),
               std::string::npos);
   }
   {

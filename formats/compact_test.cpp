@@ -151,13 +151,13 @@ TEST(Compact, HostileBuffersAreRefusedWithTheirPlace) {
   {
     auto bad = good;
     bad[leafLevel] ^= 1;  // a leaf changed: no longer the canonical one (or no longer sorted)
-    EXPECT_NE(faultOf(bad).find("x.bin: compact DAG: not canonical: leaf level"), std::string::npos)
-        << faultOf(bad);
+    EXPECT_EQ(faultOf(bad).rfind("x.bin: leaf level 4: leaf ", 0), 0u) << faultOf(bad);
+    EXPECT_NE(faultOf(bad).find("): not canonical: "), std::string::npos) << faultOf(bad);
   }
   {
     auto bad = good;
     for (size_t i = 0; i < 8; ++i) bad[leafLevel + i] = 0;
-    EXPECT_NE(faultOf(bad).find("leaf 0 is empty"), std::string::npos) << faultOf(bad);
+    EXPECT_EQ(faultOf(bad), "x.bin: leaf level 4: leaf 0 (byte 0): not canonical: is empty");
   }
   {
     // The table's node count of the leaf level (its second u64).

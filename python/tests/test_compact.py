@@ -139,7 +139,8 @@ def wrong_group(body):
 @pytest.mark.parametrize("index, change, fault", [
     (1, empty_first_node, "level 1: node at byte 0 is empty"),
     (2, wrong_group, "level 2: byte 3: symmetry group differs from the root level's"),
-    (DEPTH - 2, lambda b: b.__setitem__(slice(0, 8), bytes(8)), "compact DAG: not canonical"),
+    (DEPTH - 2, lambda b: b.__setitem__(slice(0, 8), bytes(8)),
+     "leaf 0 (byte 0): not canonical: is empty"),
 ], ids=["empty-node", "group", "leaf"])
 def test_a_damaged_compact_file_is_an_error_naming_the_fault(cli, compacts, tmp_path, index, change, fault):
     _, compact = compacts(meshes()[0], DEPTH)
