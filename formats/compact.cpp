@@ -590,15 +590,16 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
     const auto nodeAt = [&](uint64_t canonical) {
       const uint32_t stored = storedOf[size_t(fault.level)][canonical];
       return fault.level + 1 == count
-                 ? "leaf " + std::to_string(stored) + " (byte " + std::to_string(8 * uint64_t(stored)) + ")"
+                 ? "leaf " + std::to_string(stored) + " (byte " +
+                       std::to_string(8 * uint64_t(stored)) + ")"
                  : "node at byte " + std::to_string(starts[size_t(fault.level)][stored]);
     };
     // Sorted here, a node not after the one before it is equal to it.
     fail(name, fault.level, count,
          nodeAt(fault.node) + ": not canonical: " +
-             (fault.unsorted ? "equal to " + nodeAt(fault.node - 1) +
-                                   " (a level holds no two equal nodes)"
-                             : fault.what));
+             (fault.unsorted
+                  ? "equal to " + nodeAt(fault.node - 1) + " (a level holds no two equal nodes)"
+                  : fault.what));
   }
 
   // What is left is the layout: the order of the nodes, the widths and the

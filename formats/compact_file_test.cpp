@@ -211,8 +211,7 @@ TEST(CompactFile, ResealedHostileLevelsAreRefusedWithTheirPlace) {
   {
     CompactLevels bad = good;
     bad.levels.back()[0] ^= 1;  // a leaf changed
-    EXPECT_NE(parseError(sealedFile(6, bad, voxels, 8))
-                  .find("test.svdag: leaf level 4: leaf "),
+    EXPECT_NE(parseError(sealedFile(6, bad, voxels, 8)).find("test.svdag: leaf level 4: leaf "),
               std::string::npos);
   }
   {
