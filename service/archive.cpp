@@ -3,6 +3,7 @@
 #include <archive.h>
 #include <archive_entry.h>
 #include <fcntl.h>
+#include <locale.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -14,6 +15,8 @@
 #include <string_view>
 #include <utility>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 namespace svodag::service {
 
@@ -31,10 +34,22 @@ std::string shown(std::string_view name) {
   return out + (name.size() > 200 ? "..." : "");
 }
 
+// Whether `name` can go into the job's JSON record as it is (its build
+// reads the file by that name): the rule is the JSON library's own.
+bool isUtf8(const std::string& name) {
+  try {
+    (void)nlohmann::json(name).dump();
+    return true;
+  } catch (const nlohmann::json::type_error&) {
+    return false;
+  }
+}
+
 // The components of a member's name, checked; a trailing '/' (a folder) is dropped.
 std::vector<std::string> componentsOf(const std::string& name) {
   const std::string at = "archive member \"" + shown(name) + "\": ";
   if (name.empty()) refuse(400, "archive member with an empty name");
+  if (!isUtf8(name)) refuse(400, at + "a name that is not UTF-8");
   if (name.size() > ArchiveLimits::kMaxNameBytes)
     refuse(400,
            at + "a name longer than " + std::to_string(ArchiveLimits::kMaxNameBytes) + " bytes");
@@ -72,6 +87,27 @@ bool isMeshName(std::string name) {
 // A file system that is full answers 507 (Insufficient Storage), anything else 500.
 int storageStatus(int err) { return err == ENOSPC || err == EDQUOT ? 507 : 500; }
 
+// libarchive converts UTF-8 names (a zip's flag 11, a pax path) to the
+// thread's locale; the server's is "C", where every non-ASCII name failed
+// to convert and the archive was refused as malformed.
+class Utf8NamesHere {
+ public:
+  Utf8NamesHere() : utf8_(::newlocale(LC_CTYPE_MASK, "C.UTF-8", locale_t(0))) {
+    if (utf8_) previous_ = ::uselocale(utf8_);
+  }
+  ~Utf8NamesHere() {
+    if (!utf8_) return;
+    ::uselocale(previous_);
+    ::freelocale(utf8_);
+  }
+  Utf8NamesHere(const Utf8NamesHere&) = delete;
+  Utf8NamesHere& operator=(const Utf8NamesHere&) = delete;
+
+ private:
+  locale_t utf8_;
+  locale_t previous_ = LC_GLOBAL_LOCALE;
+};
+
 struct ArchiveCloser {
   void operator()(archive* a) const { archive_read_free(a); }
 };
@@ -93,6 +129,7 @@ struct Fd {
 std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
                           const std::string& folder, const ArchiveLimits& limits,
                           const std::optional<std::string>& mesh) {
+  const Utf8NamesHere utf8Names;  // before the reader, which keeps its conversions
   std::unique_ptr<archive, ArchiveCloser> a(archive_read_new());
   if (format == ArchiveFormat::Zip) {
     archive_read_support_format_zip(a.get());

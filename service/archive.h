@@ -1,8 +1,9 @@
 #pragma once
 // An uploaded archive (zip, or tar, plain or gzipped) of a mesh and its side
 // files, unpacked by libarchive into the job's own upload folder with every
-// member checked first: a relative name of at most kMaxNameBytes bytes,
-// kMaxDepth components and none `..` or empty; a regular file or a folder
+// member checked first: a relative name in UTF-8 (read as UTF-8 whatever
+// the locale) of at most kMaxNameBytes bytes, kMaxDepth components and none
+// `..` or empty; a regular file or a folder
 // (no symlink, hardlink, device or FIFO); at most kMaxMembers members, whose
 // unpacked bytes together stay within the upload limit (a member that
 // inflates past it stops there, not after). svodag-free: the build then reads

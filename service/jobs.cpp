@@ -279,7 +279,7 @@ JobRunner::JobRunner(RunnerConfig config) : config_(std::move(config)) {
   // their failure, so a disk still as short restarts none of them.
   Statement waiting(db_->handle,
                     "SELECT id FROM jobs WHERE state = 'waiting_for_disk' ORDER BY seq");
-  const uint64_t freeNow = freeBytes().value_or(0);
+  const FreeSpace freeNow = freeSpace().value_or(FreeSpace{});
   while (waiting.step()) waitingForDisk_.push_back({waiting.text(0), freeNow});
   std::vector<std::string> owners = queue_;  // of an upload or a work directory
   for (const WaitingForDisk& w : waitingForDisk_) owners.push_back(w.id);
@@ -341,10 +341,15 @@ size_t JobRunner::queued() {
   return queue_.size() + waitingForDisk_.size();
 }
 
-std::optional<uint64_t> JobRunner::freeBytes() {
+std::optional<JobRunner::FreeSpace> JobRunner::freeSpace() {
   struct statvfs fs {};
   if (::statvfs(config_.root.c_str(), &fs) != 0) return std::nullopt;  // the writes will tell
-  return uint64_t(fs.f_bavail) * fs.f_frsize;
+  return FreeSpace{uint64_t(fs.f_bavail) * fs.f_frsize, uint64_t(fs.f_favail)};
+}
+
+std::optional<uint64_t> JobRunner::freeBytes() {
+  const std::optional<FreeSpace> free = freeSpace();
+  return free ? std::optional<uint64_t>(free->bytes) : std::nullopt;
 }
 
 uint64_t JobRunner::spareBytes() {
@@ -366,14 +371,18 @@ void JobRunner::watchDisk() {
   std::unique_lock lock(mutex_);
   while (!stopped_.wait_for(lock, std::chrono::seconds(1), [&] { return stopping_; })) {
     if (waitingForDisk_.empty()) continue;
-    const std::optional<uint64_t> free = freeBytes();
+    const std::optional<FreeSpace> free = freeSpace();
     if (!free) continue;
     const uint64_t growth = std::max(config_.diskReserveBytes, kResumeGrowth);
     // Oldest first, each at the head of the queue: they were started before
     // anything queued now.
     std::vector<std::string> resumed;
     for (const WaitingForDisk& w : waitingForDisk_)  // not one whose worker is still ending it
-      if (*free >= w.freeAtFailure + growth && live_.count(w.id) == 0) resumed.push_back(w.id);
+      if ((free->bytes >= w.freeAtFailure.bytes + growth ||
+           (w.freeAtFailure.inodes < kResumeInodes &&
+            free->inodes >= w.freeAtFailure.inodes + kResumeInodes)) &&
+          live_.count(w.id) == 0)
+        resumed.push_back(w.id);
     for (auto it = resumed.rbegin(); it != resumed.rend(); ++it) {
       try {
         Statement update(db_->handle,
@@ -457,7 +466,7 @@ bool JobRunner::cancel(const std::string& id) {
 }
 
 void JobRunner::setState(const std::string& id, JobState state, const std::string& error,
-                         uint64_t freeAtFailure) {
+                         FreeSpace freeAtFailure) {
   std::lock_guard lock(mutex_);
   if (state == JobState::Running) {
     Statement update(db_->handle, "UPDATE jobs SET state = 'running', started = ? WHERE id = ?");
@@ -531,7 +540,7 @@ void JobRunner::finish(const std::string& id, const BuildRequest& request, JobSt
 void JobRunner::waitForDisk(const std::string& id, const BuildRequest& request,
                             const std::string& error) {
   // Measured now, before a record that may wait for room itself.
-  const uint64_t freeAtFailure = freeBytes().value_or(0);
+  const FreeSpace freeAtFailure = freeSpace().value_or(FreeSpace{});
   if (!record(id, JobState::WaitingForDisk,
               errorForClients(error, config_.root, request) +
                   " (the job waits for disk: it resumes, its finished work kept, once the "
@@ -548,7 +557,7 @@ void JobRunner::waitForDisk(const std::string& id, const BuildRequest& request,
 }
 
 bool JobRunner::record(const std::string& id, JobState state, const std::string& error,
-                       uint64_t freeAtFailure) {
+                       FreeSpace freeAtFailure) {
   for (bool told = false;;) {
     try {
       setState(id, state, error, freeAtFailure);

@@ -168,7 +168,14 @@ class JobRunner {
   // Queues again, each second, the jobs waiting for disk once the root has
   // room for them (waitingForDisk_).
   void watchDisk();
-  std::optional<uint64_t> freeBytes();  // the root's file system, for this user
+  // The root's file system, for this user: free bytes, and free inodes (a
+  // disk out of inodes refuses every new file with ENOSPC, its bytes free).
+  struct FreeSpace {  // no member initializers: a default argument below is {}
+    uint64_t bytes;
+    uint64_t inodes;
+  };
+  std::optional<FreeSpace> freeSpace();
+  std::optional<uint64_t> freeBytes();
   void run(const std::string& id);
   void runLoaded(const std::string& id, const JobStatus& job);  // run's body
   void exec(const std::string& id, const JobStatus& job, std::string& error, int& exitCode,
@@ -176,7 +183,7 @@ class JobRunner {
   // WaitingForDisk also joins waitingForDisk_ with freeAtFailure, under the
   // lock of its record.
   void setState(const std::string& id, JobState state, const std::string& error,
-                uint64_t freeAtFailure = 0);
+                FreeSpace freeAtFailure = {});
   // The end of a job: its work directory and upload removed, its state and
   // error (as a client may see it) recorded.
   void finish(const std::string& id, const BuildRequest& request, JobState state,
@@ -186,7 +193,7 @@ class JobRunner {
   // write killed the server. False when the runner stops first (the job
   // stays "running" and runs again at the next start).
   bool record(const std::string& id, JobState state, const std::string& error,
-              uint64_t freeAtFailure = 0);
+              FreeSpace freeAtFailure = {});
   // A build that failed for lack of disk: recorded WaitingForDisk with its
   // error, its work directory and upload kept, for watchDisk to queue again.
   void waitForDisk(const std::string& id, const BuildRequest& request, const std::string& error);
@@ -202,15 +209,19 @@ class JobRunner {
   struct Database;                   // the open SQLite database (jobs.cpp)
   std::unique_ptr<Database> db_;
   std::vector<std::string> queue_;  // job ids, oldest first
-  // Jobs waiting for disk, oldest first, with the free bytes when their build
-  // failed: one is queued again once the free space has grown by the reserve
-  // (at least kResumeGrowth) past that, so a disk still short restarts no build.
+  // Jobs waiting for disk, oldest first, with the free space when their build
+  // failed: one is queued again once the free bytes have grown by the reserve
+  // (at least kResumeGrowth) past that, or, when it failed with fewer than
+  // kResumeInodes free inodes, those by kResumeInodes (a disk out of inodes
+  // gets them back with no bytes: it waited for ever), so a disk still short
+  // restarts no build.
   struct WaitingForDisk {
     std::string id;
-    uint64_t freeAtFailure = 0;
+    FreeSpace freeAtFailure{};
   };
   std::vector<WaitingForDisk> waitingForDisk_;
   static constexpr uint64_t kResumeGrowth = uint64_t{1} << 20;
+  static constexpr uint64_t kResumeInodes = 64;
   std::thread diskWatcher_;
   std::map<std::string, Live> live_;
   std::vector<std::thread> workers_;

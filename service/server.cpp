@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -596,7 +597,9 @@ struct Server::State {
 
   // Keeps the cache within its limits (any client can ask for new
   // parameters): the oldest pictures go first, never the one just written.
-  // Runs under previewMutex, the only writer.
+  // Runs under previewMutex, the only writer. Best effort: a folder that
+  // cannot be listed is said on stderr, and the picture is still answered
+  // (it failed the request, the picture cached); the next preview tries again.
   void prunePreviews(const std::string& dir, const std::string& keep) {
     struct Cached {
       std::filesystem::file_time_type written;
@@ -605,7 +608,16 @@ struct Server::State {
     };
     std::vector<Cached> cached;
     uint64_t total = 0;
-    for (const std::string& path : folderEntries(dir)) {
+    std::vector<std::string> entries;
+    try {
+      crashPoint("preview-prune");  // tests/serve_attacksvc_test.sh: the listing fails
+      entries = folderEntries(dir);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "svodag-serve: the previews in %s are not pruned: %s\n", dir.c_str(),
+                   e.what());
+      return;
+    }
+    for (const std::string& path : entries) {
       std::error_code e;
       if (!std::filesystem::is_regular_file(path, e)) continue;
       const uint64_t bytes = std::filesystem::file_size(path, e);
@@ -797,6 +809,16 @@ struct Server::State {
                            std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
     }
     BuildRequest build;
+    // An upload's folder goes with any answer but the job's (an exception
+    // on the way, too: it was left behind by a 500).
+    struct FolderUnlessKept {
+      std::string path;
+      bool kept = false;
+      ~FolderUnlessKept() {
+        std::error_code e;
+        if (!kept && !path.empty()) std::filesystem::remove_all(path, e);
+      }
+    } uploadFolder;
     if (!req.upload) {
       const Json j = Json::parse(req.body, nullptr, false);
       if (j.is_discarded() || !j.is_object())
@@ -884,8 +906,12 @@ struct Server::State {
       // The upload's own folder: its mesh and the side files an archive brings,
       // all the build may read (--side-files-under), removed with the job.
       const std::string folder = req.uploadPath + ".d";
-      if (::mkdir(folder.c_str(), 0700) != 0)
-        return fail(MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload");
+      if (::mkdir(folder.c_str(), 0700) != 0) {
+        const int err = errno;
+        std::filesystem::remove(req.uploadPath, ignored);
+        return cannotStoreUpload(c, req, err);
+      }
+      uploadFolder.path = folder;
       auto failInFolder = [&](unsigned status, const std::string& message) {
         std::filesystem::remove_all(folder, ignored);
         return fail(status, message);
@@ -944,11 +970,21 @@ struct Server::State {
       if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
       return queueFull(c, req);
     }
+    uploadFolder.kept = true;
     const std::string& id = *submitted;
     const std::string location = "/v1/builds/" + id;
     return sendJson(c, req, MHD_HTTP_ACCEPTED,
                     Json{{"id", id}, {"url", location}, {"dag", "/v1/dags/" + id}},
                     {{"Location", location}});
+  }
+
+  // An upload's file or folder that cannot be made: its errno says why, and
+  // a full disk (or one out of inodes: ENOSPC) is 507. It was 507 with no reason.
+  MHD_Result cannotStoreUpload(MHD_Connection* c, Request& req, int err) {
+    return sendError(c, req,
+                     err == ENOSPC || err == EDQUOT ? MHD_HTTP_INSUFFICIENT_STORAGE
+                                                    : MHD_HTTP_INTERNAL_SERVER_ERROR,
+                     std::string("cannot store the upload: ") + std::strerror(err));
   }
 
   MHD_Result queueFull(MHD_Connection* c, Request& req) {
@@ -1172,9 +1208,7 @@ struct Server::State {
           const std::string dir = self->config.root + "/.uploads";
           std::string path = dir + "/upload-XXXXXX";
           const int fd = ::mkostemp(path.data(), O_CLOEXEC);  // not inherited by the builds
-          if (fd < 0)
-            return self->sendError(c, *req, MHD_HTTP_INSUFFICIENT_STORAGE,
-                                   "cannot store the upload");
+          if (fd < 0) return self->cannotStoreUpload(c, *req, errno);
           req->uploadFd = fd;
           ++self->uploadsArriving;
           req->arriving = &self->uploadsArriving;

@@ -121,6 +121,8 @@ add_test(NAME serve_colour
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_colour_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/colour)
 add_test(NAME serve_io
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_io_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME serve_attacksvc
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_attacksvc_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data)
 add_test(NAME journal_repair
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/journal_repair_test.sh $<TARGET_FILE:svodag> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME enospc
