@@ -149,11 +149,18 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
   uint64_t members = 0, bytes = 0;
   archive_entry* entry = nullptr;
   for (;;) {
+    const la_int64_t before = archive_filter_bytes(a.get(), 0);  // the tar stream, inflated
     const int r = archive_read_next_header(a.get(), &entry);
     if (r == ARCHIVE_EOF) break;
     if (r != ARCHIVE_OK)
       refuse(400, std::string("the ") + kind + " archive is malformed after " +
                       std::to_string(members) + " members: " + archive_error_string(a.get()));
+    // A zip's first header reads its central directory: bytes of the upload, not inflated.
+    const uint64_t records = uint64_t(archive_filter_bytes(a.get(), 0) - before);
+    if (format == ArchiveFormat::Tar && records > ArchiveLimits::kMaxRecordBytes)
+      refuse(400, "the tar archive's records before member " + std::to_string(members + 1) +
+                      " take " + std::to_string(records) + " bytes (at most " +
+                      std::to_string(ArchiveLimits::kMaxRecordBytes) + ")");
     if (++members > ArchiveLimits::kMaxMembers)
       refuse(400, "the archive has more than " + std::to_string(ArchiveLimits::kMaxMembers) +
                       " members");

@@ -24,6 +24,10 @@ struct ArchiveLimits {
   static constexpr uint64_t kMaxMembers = 1000;
   static constexpr size_t kMaxNameBytes = 1024;
   static constexpr int kMaxDepth = 16;
+  // A tar member's own records (its header, pax and long-name records) as
+  // they inflate: a gzipped pax record of 1 MB costs 1 KB of upload, so
+  // 1000 of them were 1 GB to inflate and parse for one upload.
+  static constexpr uint64_t kMaxRecordBytes = 65536;
 };
 
 // What went wrong, as the client is answered: 400 (a member refused, no mesh

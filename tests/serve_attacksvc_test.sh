@@ -7,6 +7,8 @@
 #   - a member name, or a mesh=NAME, that is not UTF-8 is 400 naming the
 #     member, nothing left in ROOT/.uploads (it was a 500 from the JSON
 #     library, "invalid UTF-8 byte", its unpacked folder left behind);
+#   - a tar member's own records (a pax record of 900 kB, gzipped to 1 KB) over
+#     64 KiB are 400 (1000 of them inflated 1 GB for a 1 MB upload);
 #   - a preview whose cache folder cannot be listed for the prune (crash
 #     point preview-prune) is answered, the picture cached, the folder named
 #     on stderr (the request failed, 500);
@@ -58,6 +60,14 @@ tar("utf8.tar", utf8, tarfile.PAX_FORMAT)  # a pax header's path
 # Names that are not UTF-8 (the byte 0xff), in a GNU tar, which keeps bytes.
 tar("latin.tar", [("av\udcff.obj", obj), ("caf\udcff.mtl", mtl)], tarfile.GNU_FORMAT)
 tar("plain.tar", [("m.obj", obj), ("n\udcff.obj", obj)], tarfile.GNU_FORMAT)
+import gzip
+open(os.path.join(work, "utf8.tar.gz"), "wb").write(gzip.compress(open(os.path.join(work, "utf8.tar"), "rb").read()))
+# A pax record of 900 kB before the mesh, 1 KB gzipped (1000 of them inflated to 1 GB;
+# libarchive refuses one of 1 MB).
+with tarfile.open(os.path.join(work, "pax-record.tar.gz"), "w:gz", format=tarfile.PAX_FORMAT) as f:
+    info = tarfile.TarInfo("avo.obj")
+    info.size, info.pax_headers = len(obj), {"comment": "a" * 900000}
+    f.addfile(info, io.BytesIO(obj))
 PY
 "$svodag" build "$work/ref/avö.obj" --depth 6 --progress none -o "$work/utf8.svdag" 2>/dev/null
 "$svodag" build "$data/bunny.ply" --depth 6 --progress none -o "$root/d.svdag" 2>/dev/null
@@ -69,7 +79,9 @@ upload 202 "format=zip&depth=6" "$work/utf8.zip"
 zip_job=$job
 upload 202 "format=tar&depth=6" "$work/utf8.tar"
 tar_job=$job
-for j in "$zip_job" "$tar_job"; do
+upload 202 "format=tar&depth=6" "$work/utf8.tar.gz"
+gz_job=$job
+for j in "$zip_job" "$tar_job" "$gz_job"; do
   wait_for "$j" done
   grep -q '"input":"avö.obj"' "$work/body" || fail "the job's input: $(cat "$work/body")"
   expect 200 GET "/v1/dags/$j"
@@ -85,6 +97,12 @@ uploads_empty "latin.tar's folder was left"
 upload 400 "format=tar&depth=6&mesh=n%ff.obj" "$work/plain.tar"
 grep -q 'a name that is not UTF-8' "$work/body" || fail "mesh=n%ff.obj: $(cat "$work/body")"
 uploads_empty "plain.tar's folder was left"
+
+# --- a tar member's records are bounded as they inflate: 400 before the next ----------
+upload 400 "format=tar&depth=6" "$work/pax-record.tar.gz"
+grep -q '"error":"the tar archive.s records before member 1 take [0-9]* bytes (at most 65536)"' \
+  "$work/body" || fail "pax-record.tar.gz: $(cat "$work/body")"
+uploads_empty "pax-record.tar.gz's folder was left"
 
 # --- a prune that cannot list the cache: the picture is answered and cached --------
 expect 200 GET "/v1/dags/d/preview.png?width=16&height=16"
