@@ -4,7 +4,7 @@
 symlinks, members named like the server's own folders, 100k members, a
 member twice in two cases, a file and a folder of one name, pax and GNU tar
 tricks (`..` in a pax path, a hard link, a pax linkpath on a regular file,
-a lying size).
+a lying size, 999 pax records of 1 MB gzipped).
     bench/attack/svc/archives.py AVOCADO_DIR OUT_DIR
 then each through `curl --data-binary @F "$U/v1/builds?format=zip|tar&depth=5"`."""
 import io, os, stat, sys, tarfile, zipfile
@@ -62,3 +62,18 @@ with open(at("lying-size.tar"), "wb") as f:
     x = ti("a.obj", obj)
     x.size = 10**12
     f.write(x.tobuf(tarfile.GNU_FORMAT) + obj[:5000])
+# 999 members, each after a pax record of about 1 MB: 1 MB gzipped, 1 GB inflated.
+import gzip
+
+body = b" comment=" + b"a" * (1000 * 1000 - 40) + b"\n"
+record = next(str(n).encode() + body for n in range(len(body) + 5, len(body) + 12)
+              if len(str(n).encode() + body) == n)
+with gzip.open(at("pax-many.tar.gz"), "wb", compresslevel=9) as g:
+    for i in range(999):
+        info = ti("PaxHeaders/%d" % i, record)
+        info.type = b"x"
+        g.write(info.tobuf(tarfile.USTAR_FORMAT) + record + b"\0" * (-len(record) % 512))
+        data = obj if i == 0 else b""
+        g.write(ti("a.obj" if i == 0 else "f%d" % i, data).tobuf(tarfile.USTAR_FORMAT))
+        g.write(data + b"\0" * (-len(data) % 512))
+    g.write(b"\0" * 1024)
