@@ -1,8 +1,9 @@
 #pragma once
 // An uploaded archive (zip, or tar, plain or gzipped) of a mesh and its side
 // files, unpacked by libarchive into the job's own upload folder with every
-// member checked first: a relative name of at most kMaxNameBytes bytes,
-// kMaxDepth components and none `..` or empty; a regular file or a folder
+// member checked first: a relative name in UTF-8 (read as UTF-8 whatever
+// the locale) of at most kMaxNameBytes bytes, kMaxDepth components and none
+// `..` or empty; a regular file or a folder
 // (no symlink, hardlink, device or FIFO); at most kMaxMembers members, whose
 // unpacked bytes together stay within the upload limit (a member that
 // inflates past it stops there, not after). svodag-free: the build then reads
@@ -23,6 +24,10 @@ struct ArchiveLimits {
   static constexpr uint64_t kMaxMembers = 1000;
   static constexpr size_t kMaxNameBytes = 1024;
   static constexpr int kMaxDepth = 16;
+  // A tar member's own records (its header, pax and long-name records) as
+  // they inflate: a gzipped pax record of 1 MB costs 1 KB of upload, so
+  // 1000 of them were 1 GB to inflate and parse for one upload.
+  static constexpr uint64_t kMaxRecordBytes = 65536;
 };
 
 // What went wrong, as the client is answered: 400 (a member refused, no mesh
