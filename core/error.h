@@ -10,6 +10,9 @@
 
 namespace svodag {
 
+// The errno of a disk (or a user's quota) with no room: ENOSPC or EDQUOT.
+inline bool isDiskFull(int err) { return err == ENOSPC || err == EDQUOT; }
+
 enum class ErrorKind {
   Usage = 2,      // bad command line or parameters
   Input = 3,      // a malformed mesh or volume given as input
@@ -30,8 +33,8 @@ class Error : public std::runtime_error {
       : std::runtime_error(message), kind_(kind), systemError_(systemError) {}
   ErrorKind kind() const { return kind_; }
   int systemError() const { return systemError_; }
-  // The disk (or the user's quota) had no room: ENOSPC or EDQUOT.
-  bool diskFull() const { return systemError_ == ENOSPC || systemError_ == EDQUOT; }
+  // The disk (or the user's quota) had no room.
+  bool diskFull() const { return isDiskFull(systemError_); }
 
  private:
   ErrorKind kind_;

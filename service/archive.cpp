@@ -18,6 +18,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/error.h"
+
 namespace svodag::service {
 
 namespace {
@@ -85,7 +87,7 @@ bool isMeshName(std::string name) {
 }
 
 // A file system that is full answers 507 (Insufficient Storage), anything else 500.
-int storageStatus(int err) { return err == ENOSPC || err == EDQUOT ? 507 : 500; }
+int storageStatus(int err) { return isDiskFull(err) ? 507 : 500; }
 
 // libarchive converts UTF-8 names (a zip's flag 11, a pax path) to the
 // thread's locale; the server's is "C", where every non-ASCII name failed

@@ -70,7 +70,7 @@ JobsDatabaseError databaseError(sqlite3* db, int rc, const std::string& why) {
   const int err = sqlite3_system_errno(db);
   // SQLITE_FULL may come with no errno (SQLite's own size check): it is the disk's.
   const int systemError =
-      primary == SQLITE_FULL && err != ENOSPC && err != EDQUOT                          ? ENOSPC
+      primary == SQLITE_FULL && !isDiskFull(err)                                        ? ENOSPC
       : primary == SQLITE_IOERR || primary == SQLITE_FULL || primary == SQLITE_CANTOPEN ? err
                                                                                         : 0;
   return JobsDatabaseError("jobs database: " + why, systemError,

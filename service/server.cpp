@@ -981,10 +981,9 @@ struct Server::State {
   // An upload's file or folder that cannot be made: its errno says why, and
   // a full disk (or one out of inodes: ENOSPC) is 507. It was 507 with no reason.
   MHD_Result cannotStoreUpload(MHD_Connection* c, Request& req, int err) {
-    return sendError(c, req,
-                     err == ENOSPC || err == EDQUOT ? MHD_HTTP_INSUFFICIENT_STORAGE
-                                                    : MHD_HTTP_INTERNAL_SERVER_ERROR,
-                     std::string("cannot store the upload: ") + std::strerror(err));
+    return sendError(
+        c, req, isDiskFull(err) ? MHD_HTTP_INSUFFICIENT_STORAGE : MHD_HTTP_INTERNAL_SERVER_ERROR,
+        std::string("cannot store the upload: ") + std::strerror(err));
   }
 
   MHD_Result queueFull(MHD_Connection* c, Request& req) {
