@@ -33,3 +33,7 @@ target_link_libraries(compact_trace_bench PRIVATE svodag::render svodag::pipelin
 add_executable(colour_frames trace/colour_frames.cpp)
 target_include_directories(colour_frames PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(colour_frames PRIVATE svodag::render svodag::formats)
+
+# The build's compact stage alone, its CPU seconds (docs/compact.md, "Building out of core").
+add_executable(stage_time compact/stage_time.cpp)
+target_link_libraries(stage_time PRIVATE svodag::pipeline svodag::formats)

@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/prefetch.h"
 #include "formats/compact_walk.h"
 
 namespace svodag {
@@ -66,39 +67,42 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int
   return best;
 }
 
+// The first width that holds the value, 1-based. The widths ascend and the
+// widest set one holds every reference (a third width of 0: the second
+// does), so it counts the widths below what the value needs, without a branch.
 int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
   const int needed = bitsFor(value);
-  for (int k = 0; k < 3; ++k)
-    if (widths[k] != 0 && needed <= widths[k]) return k + 1;
-  return 0;  // unreachable: the widest width covers every reference
+  return 1 + int(needed > widths[0]) + int(needed > widths[1]);
 }
 
-// A node's bits, least significant first, padded with zero bits to a byte
-// by finish().
-class BitWriter {
+// A node's bits, least significant first, into a buffer the size of the
+// largest node (a 16-bit header and 8 references of 64 bits), zero bits
+// padding the last byte: a word stored per 64 bits, not a byte per push.
+class NodeBits {
  public:
-  explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
+  static constexpr size_t kMaxBytes = 2 + 8 * 8 + 8;  // the last word's store may run past
   void put(uint64_t value, int bits) {
     if (bits < 64) value &= (uint64_t{1} << bits) - 1;
-    if (bits > 32) {
-      putSmall(value & 0xffffffffu, 32);
-      value >>= 32, bits -= 32;
+    acc_ |= value << pending_;
+    if (pending_ + bits < 64) {
+      pending_ += bits;
+      return;
     }
-    putSmall(value, bits);
+    std::memcpy(bytes_ + size_, &acc_, 8);  // little-endian: the first bits first
+    size_ += 8;
+    acc_ = pending_ == 0 ? 0 : value >> (64 - pending_);
+    pending_ += bits - 64;
   }
-  void finish() {
-    if (pending_ > 0) out_.push_back(uint8_t(acc_));
-    acc_ = 0, pending_ = 0;
+  // The node's bytes, the last padded; valid while this lives.
+  std::span<const uint8_t> finish() {
+    std::memcpy(bytes_ + size_, &acc_, 8);
+    return {bytes_, size_ + size_t((pending_ + 7) / 8)};
   }
 
  private:
-  void putSmall(uint64_t value, int bits) {  // bits <= 32, fewer than 8 pending: fits in 64
-    acc_ |= value << pending_;
-    pending_ += bits;
-    for (; pending_ >= 8; pending_ -= 8, acc_ >>= 8) out_.push_back(uint8_t(acc_));
-  }
-  std::vector<uint8_t>& out_;
+  uint8_t bytes_[kMaxBytes];
   uint64_t acc_ = 0;
+  size_t size_ = 0;
   int pending_ = 0;
 };
 
@@ -110,26 +114,31 @@ void appendNode(std::vector<uint8_t>& bytes, const CompactCoding& coding, Symmet
                 uint8_t mask, const uint64_t* places, const uint8_t* transforms) {
   const int tbits = transformBits(group);
   const std::array<uint8_t, 3>& widths = coding.widths;
-  const int layout = coding.layout;
+  const bool follows = coding.layout == compact::kLayoutFollows;
   uint32_t header = 0;
   std::array<int, 8> codes{};
   std::array<uint64_t, 8> values{};
-  int slot = 0;
+  int slot = 0, furthest = 0;  // compactChildFollows' furthest child, kept as the children go
   for (int o = 0; o < 8; ++o) {
     if (!(mask >> o & 1)) continue;
-    values[slot] = compact::placePosition(places[slot]) << tbits | transforms[slot];
-    codes[slot] = compactChildFollows(layout, places, slot) ? 3 : codeFor(widths, values[slot]);
+    const uint64_t position = compact::placePosition(places[slot]);
+    values[slot] = position << tbits | transforms[slot];
+    const bool follower =
+        follows && slot > 0 && position == compact::placeEnd(places[furthest]);
+    codes[slot] = follower ? 3 : codeFor(widths, values[slot]);
+    if (position > compact::placePosition(places[furthest])) furthest = slot;
     header |= uint32_t(codes[slot]) << (2 * o);
     ++slot;
   }
-  BitWriter bits(bytes);
+  NodeBits bits;
   bits.put(header, 16);
   for (int s = 0; s < slot; ++s)
-    if (codes[s] == 3 && layout == compact::kLayoutFollows)
+    if (codes[s] == 3 && follows)
       bits.put(transforms[s], tbits);
     else
       bits.put(values[s], widths[codes[s] - 1]);
-  bits.finish();
+  const std::span<const uint8_t> node = bits.finish();
+  bytes.insert(bytes.end(), node.begin(), node.end());
 }
 
 // Each level's nodes in stored order: most referenced first, then canonical index.
@@ -244,9 +253,21 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, 
   // The run referenced once, in its parents' canonical order, then octant.
   size_t once = 0;
   while (once < order.size() && count[order[once]] > 1) ++once;
+  // The parents in canonical order are at random in `above`, and so their
+  // children's counts: asked for a few parents ahead, each a step further on.
   const uint64_t parents = above.nodeCount();
+  constexpr uint64_t kAhead = 16;
+  auto parentAt = [&](uint64_t p) {
+    p = std::min(p, parents - 1);
+    return aboveByRank.empty() ? p : aboveByRank[p];
+  };
   for (uint64_t p = 0; p < parents; ++p) {
-    const uint64_t node = aboveByRank.empty() ? p : aboveByRank[p];
+    prefetchLine(&above.firstChild[parentAt(p + kAhead)]);
+    prefetchLine(above.children.data() + above.firstChild[parentAt(p + kAhead / 2)]);
+    const uint64_t soon = parentAt(p + kAhead / 4);
+    for (uint64_t c = above.firstChild[soon]; c < above.firstChild[soon + 1]; ++c)
+      prefetchLine(&count[above.children[c].node]);
+    const uint64_t node = parentAt(p);
     for (uint64_t c = above.firstChild[node]; c < above.firstChild[node + 1]; ++c)
       if (count[above.children[c].node] == 1) order[once++] = above.children[c].node;
   }
@@ -261,21 +282,22 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   // The nodes are visited in stored order and their children's references
   // looked up at random: the loops ask for what they read a few steps ahead
   // (clamped, not branched on: GCC drops a prefetch under a condition).
-  constexpr size_t kAhead = 16;
+  constexpr size_t kAhead = 32;
   std::array<uint64_t, 65> all{}, stored{};  // references needing 1..64 bits; of them not following
   const uint64_t nodeCount = level.nodeCount();
   for (uint64_t i = 0; i < nodeCount; ++i) {
     const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
-    std::array<uint64_t, 8> places;
+    uint64_t furthestPosition = 0, furthestEnd = 0;  // compactChildFollows' furthest child
     for (uint64_t s = 0; s < n; ++s) {
-      __builtin_prefetch(
+      prefetchLine(
           &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
-      places[s] = placeOf[level.children[first + s].node];
-      const int bits =
-          bitsFor(compact::placePosition(places[s]) << tbits | level.children[first + s].transform);
+      const uint64_t place = placeOf[level.children[first + s].node];
+      const uint64_t position = compact::placePosition(place);
+      const int bits = bitsFor(position << tbits | level.children[first + s].transform);
       ++all[size_t(bits)];
-      if (!compactChildFollows(compact::kLayoutFollows, places.data(), int(s)))
-        ++stored[size_t(bits)];
+      if (s == 0 || position != furthestEnd) ++stored[size_t(bits)];
+      if (s == 0 || position > furthestPosition)
+        furthestPosition = position, furthestEnd = compact::placeEnd(place);
     }
   }
   const CompactCoding coding = compactLevelCoding(all, stored, group, layout);
@@ -289,12 +311,12 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
     const uint32_t far = order[std::min(k + 2 * kAhead, order.size() - 1)];
     const uint32_t near = order[std::min(k + kAhead, order.size() - 1)];
     const uint32_t next = order[std::min(k + kAhead / 2, order.size() - 1)];
-    __builtin_prefetch(&level.firstChild[far]);
-    __builtin_prefetch(&level.masks[far]);
-    __builtin_prefetch(level.children.data() + level.firstChild[near]);
-    __builtin_prefetch(level.children.data() + level.firstChild[near + 1] - 1);
+    prefetchLine(&level.firstChild[far]);
+    prefetchLine(&level.masks[far]);
+    prefetchLine(level.children.data() + level.firstChild[near]);
+    prefetchLine(level.children.data() + level.firstChild[near + 1] - 1);
     for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
-      __builtin_prefetch(&placeOf[level.children[c].node]);
+      prefetchLine(&placeOf[level.children[c].node]);
     const uint32_t i = order[k];
     std::array<uint64_t, 8> places;
     std::array<uint8_t, 8> transforms;

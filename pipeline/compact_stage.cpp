@@ -3,7 +3,6 @@
 #include <fcntl.h>
 #include <malloc.h>
 #include <unistd.h>
-#include <xxhash.h>
 
 #include <algorithm>
 #include <bit>
@@ -15,6 +14,7 @@
 #include <optional>
 
 #include "core/free_vector.h"
+#include "core/prefetch.h"
 #include "core/error.h"
 #include "formats/compact.h"
 #include "core/parallel.h"
@@ -102,7 +102,7 @@ class NodeStarts {
   }
   // Asks for the block ordinal(word) reads (clamped: a prefetch under a branch is dropped).
   void prefetch(uint64_t word) const {
-    __builtin_prefetch(blocks_.data() + std::min<uint64_t>(word / 64, blocks_.size()));
+    prefetchLine(blocks_.data() + std::min<uint64_t>(word / 64, blocks_.size()));
   }
   uint64_t bytes() const { return blocks_.size() * sizeof(Block); }
   // `f(word)` for each node's first word, in order (by ordinal).
@@ -147,8 +147,18 @@ struct FoldedLevel {
   }
 };
 
-uint64_t hashOf(const SymNodeKey& key) {
-  return XXH3_64bits(key.data(), 8 * size_t(1 + childCount(uint8_t(key[0]))));
+// The fold's hash of a key: a multiply per word, then a finalizer that
+// brings the high bits down to the low ones the table takes. Inline: the
+// fold hashes every plain node, and XXH3 was a call that chose by length.
+inline uint64_t hashOf(const SymNodeKey& key) {
+  uint64_t h = key[0];
+  for (int k = 1, n = childCount(uint8_t(key[0])); k <= n; ++k)
+    h = (h ^ key[size_t(k)]) * 0x9e3779b97f4a7c15u;
+  h ^= h >> 33;  // murmur3's fmix64
+  h *= 0xff51afd7ed558ccdu;
+  h ^= h >> 33;
+  h *= 0xc4ceb9fe1a85ec53u;
+  return h ^ h >> 33;
 }
 
 SymNodeKey keyAt(const SymLevel& level, uint32_t i) {
@@ -173,15 +183,18 @@ class NodeFolder {
   // Asks for the slot a key of this hash probes first: the table is read at
   // random, so the fold waits on memory unless the slot is on its way.
   void prefetch(uint64_t hash) const {
-    __builtin_prefetch(table_.data() + (uint32_t(hash) & (table_.size() - 1)));
+    prefetchLine(table_.data() + (uint32_t(hash) & (table_.size() - 1)));
   }
   // Once that slot is in: asks for the node it names when the tag matches
   // (most keys are folded onto a node already there, compared in full).
   void prefetchMatch(uint64_t hash) const {
-    const Slot slot = table_[uint32_t(hash) & (table_.size() - 1)];
-    const uint32_t id = slot.tag == uint32_t(hash) && slot.id != kEmpty ? slot.id : 0;
-    __builtin_prefetch(out_.level.masks.data() + id);
-    __builtin_prefetch(out_.level.firstChild.data() + id);
+    const uint32_t id = matchOf(hash);
+    prefetchLine(out_.level.masks.data() + id);
+    prefetchLine(out_.level.firstChild.data() + id);
+  }
+  // Once that node's first child is in: asks for its children.
+  void prefetchChildren(uint64_t hash) const {
+    prefetchLine(out_.level.children.data() + out_.level.firstChild[matchOf(hash)]);
   }
   // The node's index among the distinct nodes folded so far; `hash`: hashOf(key).
   uint32_t add(const SymNodeKey& key, uint64_t hash, uint64_t stabilizer) {
@@ -202,8 +215,7 @@ class NodeFolder {
         return table_[at].id;
       }
       // The tag first: most slots probed hold another node.
-      if (slot.tag == tag && level.masks[slot.id] == key[0] && keyAt(level, slot.id) == key)
-        return slot.id;
+      if (slot.tag == tag && holds(slot.id, key)) return slot.id;
     }
   }
   uint64_t bytes() const { return out_.bytes() + table_.size() * sizeof(Slot); }
@@ -212,10 +224,31 @@ class NodeFolder {
 
  private:
   static constexpr uint32_t kEmpty = UINT32_MAX;
+  static constexpr size_t kMatchProbes = 8;
   struct Slot {
     uint32_t tag = 0;  // the low bits of the key's hash: where it goes, at any table size
     uint32_t id = kEmpty;
   };
+  // The node that the probe of this hash would compare with first (the first
+  // slot whose tag matches, up to an empty one, in a few slots); else 0.
+  uint32_t matchOf(uint64_t hash) const {
+    const size_t mask = table_.size() - 1;
+    for (size_t at = uint32_t(hash) & mask, k = 0; k < kMatchProbes; ++k, at = (at + 1) & mask) {
+      const Slot slot = table_[at];
+      if (slot.id == kEmpty) break;
+      if (slot.tag == uint32_t(hash)) return slot.id;
+    }
+    return 0;
+  }
+  // Whether folded node `id` is `key`, compared where it lies (no key built).
+  bool holds(uint32_t id, const SymNodeKey& key) const {
+    const SymLevel& level = out_.level;
+    if (level.masks[id] != key[0]) return false;
+    const SymChild* kids = level.children.data() + level.firstChild[id];
+    for (int k = 0, n = childCount(uint8_t(key[0])); k < n; ++k)
+      if ((uint64_t(kids[k].node) << 8 | kids[k].transform) != key[size_t(1 + k)]) return false;
+    return true;
+  }
   void grow() {
     std::vector<Slot> old = std::move(table_);
     table_.assign(std::max<size_t>(1024, 2 * old.size()), Slot{});
@@ -346,8 +379,8 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
       if (i + kMapAhead < count) {
         const PlainNode& ahead = batch[i + kMapAhead];
         for (int c = 0, n = childCount(ahead.mask); c < n; ++c) {
-          __builtin_prefetch(&below.node[ahead.kids[c].node]);
-          __builtin_prefetch(&below.transform[ahead.kids[c].node]);
+          prefetchLine(&below.node[ahead.kids[c].node]);
+          prefetchLine(&below.transform[ahead.kids[c].node]);
         }
       }
       PlainNode& node = batch[i];
@@ -372,6 +405,7 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
     for (size_t i = 0; i < count; ++i) {
       if (i + kFoldAhead < count) folder.prefetch(hashes[i + kFoldAhead]);
       folder.prefetchMatch(hashes[std::min(i + kFoldAhead / 2, count - 1)]);
+      folder.prefetchChildren(hashes[std::min(i + kFoldAhead / 4, count - 1)]);
       const NodeClass& cls = classes[i];
       id.push_back(folder.add(cls.representative, hashes[i], cls.stabilizer));
       map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
@@ -381,34 +415,38 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   peak = std::max(peak, below.bytes() + folder.bytes() + id.size() * 5 + map.starts.bytes());
 
   folder.release();
-  // Canonical order: by a 64-bit prefix of the key (the mask, then as many
-  // children as 56 bits hold, each in the bits the level below's indices
-  // need: fewer ties, each a walk of two child lists), then by the whole key
-  // only where the prefixes are equal.
+  // Canonical order: by a 96-bit prefix of the key (the mask, then as many
+  // children as 88 bits hold, each in the bits the level below's indices
+  // need: 3 children or more, where most nodes have 1 to 4; a tie is a walk
+  // of two child lists at random), then by the whole key only where the
+  // prefixes are equal. 16 bytes a node, as the 64-bit prefix took.
   const SymLevel& level = out.level;
   struct Prefixed {
-    uint64_t prefix;
+    uint64_t prefix;  // the first 64 bits
+    uint32_t more;    // the next 32
     uint32_t id;
   };
+  constexpr int kPrefixBits = 96;
   const int childBits = int(std::bit_width(uint64_t(below.stabilizer.size()))) + 8;
   std::vector<Prefixed> sorted(level.nodeCount());
   for (uint32_t i = 0; i < sorted.size(); ++i) {
-    uint64_t prefix = level.masks[i];
-    for (uint64_t c = level.firstChild[i], room = 56; room > 0; ++c) {
-      const uint64_t child = c < level.firstChild[i + 1] ? uint64_t(level.children[c].node) << 8 |
-                                                               level.children[c].transform
-                                                         : 0;
-      const int take = int(std::min<uint64_t>(room, uint64_t(childBits)));
+    unsigned __int128 prefix = level.masks[i];
+    int room = kPrefixBits - 8;
+    for (uint64_t c = level.firstChild[i]; room > 0 && c < level.firstChild[i + 1]; ++c) {
+      const uint64_t child = uint64_t(level.children[c].node) << 8 | level.children[c].transform;
+      const int take = std::min(room, childBits);
       prefix = prefix << take | child >> (childBits - take);  // a cut child: its high bits
-      room -= uint64_t(take);
+      room -= take;
     }
-    sorted[i] = {prefix, i};
+    prefix <<= room;  // no more children: zeros (equal masks, equal child counts)
+    sorted[i] = {uint64_t(prefix >> 32), uint32_t(prefix), i};
   }
   auto childLess = [](const SymChild& x, const SymChild& y) {
     return x.node != y.node ? x.node < y.node : x.transform < y.transform;
   };
   std::sort(sorted.begin(), sorted.end(), [&](const Prefixed& a, const Prefixed& b) {
     if (a.prefix != b.prefix) return a.prefix < b.prefix;
+    if (a.more != b.more) return a.more < b.more;
     return std::lexicographical_compare(&level.children[level.firstChild[a.id]],
                                         &level.children[level.firstChild[a.id + 1]],
                                         &level.children[level.firstChild[b.id]],
