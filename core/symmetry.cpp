@@ -1,6 +1,7 @@
 #include "core/symmetry.h"
 
 #include <algorithm>
+#include <cstring>
 #include <array>
 #include <bit>
 #include <numeric>
@@ -438,13 +439,32 @@ LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
 // classOf for an interior node, comparing each candidate's image with the
 // least so far child by child and dropping it at the first greater child:
 // every candidate gives the same (least) mask, so the children decide.
+const uint8_t* CosetLeast::least(uint64_t stabilizer) {
+  Entry& entry = entries_[(stabilizer * 0x9e3779b97f4a7c15u) >> 58];
+  if (entry.stabilizer != stabilizer) {
+    entry.stabilizer = stabilizer;
+    for (int t = 0; t < kGroupMax; ++t) entry.least[t] = normalizedTransform(t, stabilizer);
+  }
+  return entry.least;
+}
+
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
-                      const uint64_t* kidStabilizers) {
+                      const uint64_t* kidStabilizers, CosetLeast* cosets) {
   const Tables& tab = tables();
   const int n = childCount(mask);
   // Most children's classes have no symmetry: their transforms need no normalising.
   bool symmetricKids = false;
   for (int s = 0; s < n; ++s) symmetricKids |= kidStabilizers[s] != 1;
+  // Where they do, the least of each coset from a table per child (copied:
+  // two children's stabilizers may share the cache's entry).
+  uint8_t cosetTables[8][kGroupMax];
+  const uint8_t* cosetLeast[8] = {};
+  if (symmetricKids && cosets)
+    for (int s = 0; s < n; ++s)
+      if (kidStabilizers[s] != 1) {
+        std::memcpy(cosetTables[s], cosets->least(kidStabilizers[s]), kGroupMax);
+        cosetLeast[s] = cosetTables[s];
+      }
   // The candidates that put a child of the least class first.
   const std::array<uint64_t, 8>& bySlot = firstSlotCandidates(groupSize(group))[mask];
   uint64_t candidates = 0;
@@ -468,7 +488,9 @@ NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
       const SymChild& kid = kids[slot];
       const int t = compose[kid.transform];
       image[k] = uint64_t(kid.node) << 8 |
-                 (symmetricKids ? normalizedTransform(t, kidStabilizers[slot]) : uint8_t(t));
+                 (!symmetricKids        ? uint8_t(t)
+                  : cosetLeast[slot]    ? cosetLeast[slot][t]
+                                        : normalizedTransform(t, kidStabilizers[slot]));
       if (order == 0 && image[k] != best[k]) {
         if (image[k] > best[k]) break;
         order = -1;

@@ -102,10 +102,27 @@ struct NodeClass {
   uint8_t transform = 0;
   uint64_t stabilizer = 0;
 };
+// The least transform of each coset t * S for the stabilizers S met so far,
+// kept for the next nodes (a level's classes have few distinct
+// stabilizers, and each child of a symmetric class is normalised under
+// every candidate transform). One per thread: it is written as it is read.
+class CosetLeast {
+ public:
+  // least(S)[t]: the least transform of t * S.
+  const uint8_t* least(uint64_t stabilizer);
+
+ private:
+  struct Entry {
+    uint64_t stabilizer = 0;  // 0: none (a stabilizer holds the identity)
+    uint8_t least[48];
+  };
+  std::array<Entry, 64> entries_{};
+};
 // `kids`: the node's children as classes of the level below (canonical
 // index, transform), in octant order, and their classes' stabilizers.
+// `cosets`: a cache for the children's stabilizers; none: computed each time.
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
-                      const uint64_t* kidStabilizers);
+                      const uint64_t* kidStabilizers, CosetLeast* cosets = nullptr);
 
 // The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
 // that findSymmetricMinimalityFault accepts). A few bytes of reduced DAG can

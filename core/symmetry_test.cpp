@@ -273,3 +273,42 @@ TEST(Symmetry, ExpansionPastTheLimitIsRefused) {
 }
 
 }  // namespace svodag
+
+namespace svodag {
+
+// The coset cache gives classOfNode's classes without it, for children whose
+// classes have many different stabilizers, several to a node: the cache's
+// entries are shared, so one child's table must not become another's.
+TEST(Symmetry, CosetCacheGivesTheSameClasses) {
+  std::mt19937_64 rng(7);
+  // Leaves made symmetric under a few random transforms: many stabilizers.
+  std::vector<uint64_t> stabilizers;
+  for (int i = 0; i < 400; ++i) {
+    uint64_t brick = rng() & rng() & rng();
+    for (int k = 0, n = int(rng() % 4); k < n; ++k) brick |= transformBrick(int(rng() % 48), brick);
+    const uint64_t stabilizer = classOfLeaf(SymmetryGroup::Full, brick).stabilizer;
+    if (std::find(stabilizers.begin(), stabilizers.end(), stabilizer) == stabilizers.end())
+      stabilizers.push_back(stabilizer);
+  }
+  ASSERT_GT(stabilizers.size(), 20u);  // more than a node's children: shared entries
+  for (SymmetryGroup group : kGroups) {
+    CosetLeast cosets;
+    for (int i = 0; i < 20000; ++i) {
+      const uint8_t mask = uint8_t(rng() | 1);
+      SymChild kids[8];
+      uint64_t kidStabilizers[8];
+      for (int c = 0; c < childCount(mask); ++c) {
+        kids[c] = {uint32_t(rng() % 3), uint8_t(rng() % uint64_t(groupSize(group)))};
+        kidStabilizers[c] = rng() % 4 == 0 ? 1 : stabilizers[rng() % stabilizers.size()];
+        if (group == SymmetryGroup::Reflections) kidStabilizers[c] &= 0xff;
+      }
+      const NodeClass plain = classOfNode(group, mask, kids, kidStabilizers);
+      const NodeClass cached = classOfNode(group, mask, kids, kidStabilizers, &cosets);
+      ASSERT_EQ(cached.representative, plain.representative) << "node " << i;
+      ASSERT_EQ(cached.transform, plain.transform) << "node " << i;
+      ASSERT_EQ(cached.stabilizer, plain.stabilizer) << "node " << i;
+    }
+  }
+}
+
+}  // namespace svodag

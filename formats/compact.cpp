@@ -75,12 +75,13 @@ int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
   return 1 + int(needed > widths[0]) + int(needed > widths[1]);
 }
 
-// A node's bits, least significant first, into a buffer the size of the
-// largest node (a 16-bit header and 8 references of 64 bits), zero bits
-// padding the last byte: a word stored per 64 bits, not a byte per push.
+// A node's bits, least significant first, stored a word per 64 bits into
+// room for the largest node (a 16-bit header and 8 references of 64 bits,
+// and the last word's store past its end), zero bits padding the last byte.
+constexpr size_t kNodeRoom = 2 + 8 * 8 + 8;
 class NodeBits {
  public:
-  static constexpr size_t kMaxBytes = 2 + 8 * 8 + 8;  // the last word's store may run past
+  explicit NodeBits(uint8_t* out) : out_(out) {}
   void put(uint64_t value, int bits) {
     if (bits < 64) value &= (uint64_t{1} << bits) - 1;
     acc_ |= value << pending_;
@@ -88,19 +89,19 @@ class NodeBits {
       pending_ += bits;
       return;
     }
-    std::memcpy(bytes_ + size_, &acc_, 8);  // little-endian: the first bits first
+    std::memcpy(out_ + size_, &acc_, 8);  // little-endian: the first bits first
     size_ += 8;
     acc_ = pending_ == 0 ? 0 : value >> (64 - pending_);
     pending_ += bits - 64;
   }
-  // The node's bytes, the last padded; valid while this lives.
-  std::span<const uint8_t> finish() {
-    std::memcpy(bytes_ + size_, &acc_, 8);
-    return {bytes_, size_ + size_t((pending_ + 7) / 8)};
+  // The node's bytes, the last padded.
+  size_t finish() {
+    std::memcpy(out_ + size_, &acc_, 8);
+    return size_ + size_t((pending_ + 7) / 8);
   }
 
  private:
-  uint8_t bytes_[kMaxBytes];
+  uint8_t* out_;
   uint64_t acc_ = 0;
   size_t size_ = 0;
   int pending_ = 0;
@@ -110,8 +111,9 @@ class NodeBits {
 // references; `places[s]`, `transforms[s]`: the s-th child's. In layout 1 a
 // child whose position is the end of the earlier sibling's child furthest
 // into the level below gets code 3 and only its transform's bits.
-void appendNode(std::vector<uint8_t>& bytes, const CompactCoding& coding, SymmetryGroup group,
-                uint8_t mask, const uint64_t* places, const uint8_t* transforms) {
+// Written at `out`, which has kNodeRoom bytes; returns the node's size.
+size_t writeNode(uint8_t* out, const CompactCoding& coding, SymmetryGroup group, uint8_t mask,
+                 const uint64_t* places, const uint8_t* transforms) {
   const int tbits = transformBits(group);
   const std::array<uint8_t, 3>& widths = coding.widths;
   const bool follows = coding.layout == compact::kLayoutFollows;
@@ -130,15 +132,14 @@ void appendNode(std::vector<uint8_t>& bytes, const CompactCoding& coding, Symmet
     header |= uint32_t(codes[slot]) << (2 * o);
     ++slot;
   }
-  NodeBits bits;
+  NodeBits bits(out);
   bits.put(header, 16);
   for (int s = 0; s < slot; ++s)
     if (codes[s] == 3 && follows)
       bits.put(transforms[s], tbits);
     else
       bits.put(values[s], widths[codes[s] - 1]);
-  const std::span<const uint8_t> node = bits.finish();
-  bytes.insert(bytes.end(), node.begin(), node.end());
+  return bits.finish();
 }
 
 // Each level's nodes in stored order: most referenced first, then canonical index.
@@ -229,12 +230,19 @@ std::vector<uint8_t> compactLevelPrefix(const CompactCoding& coding, SymmetryGro
 void appendCompactNode(std::vector<uint8_t>& bytes, const CompactCoding& coding,
                        SymmetryGroup group, uint8_t mask, const uint64_t* places,
                        const uint8_t* transforms) {
-  appendNode(bytes, coding, group, mask, places, transforms);
+  const size_t at = bytes.size();
+  bytes.resize(at + kNodeRoom);
+  bytes.resize(at + writeNode(bytes.data() + at, coding, group, mask, places, transforms));
 }
 
-std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
+namespace {
+
+// compactStoredOrder with counts of type Count (4 bytes where they fit: the
+// counts are read at random, twice).
+template <class Count>
+std::vector<uint32_t> storedOrderCounted(uint64_t nodes, const SymLevel& above, int layout,
                                          std::span<const uint32_t> aboveByRank) {
-  std::vector<uint64_t> count(nodes, 0);
+  std::vector<Count> count(nodes, 0);
   for (const SymChild& c : above.children) ++count[c.node];
   std::vector<uint32_t> order(nodes);
   const uint64_t most = nodes == 0 ? 0 : *std::max_element(count.begin(), count.end());
@@ -274,6 +282,15 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, 
   return order;
 }
 
+}  // namespace
+
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
+                                         std::span<const uint32_t> aboveByRank) {
+  if (above.children.size() <= UINT32_MAX)
+    return storedOrderCounted<uint32_t>(nodes, above, layout, aboveByRank);
+  return storedOrderCounted<uint64_t>(nodes, above, layout, aboveByRank);
+}
+
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
                                          uint8_t rootTransform, std::span<const uint32_t> order,
                                          std::span<const uint64_t> placeOf, const ByteSink& write,
@@ -302,7 +319,11 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   }
   const CompactCoding coding = compactLevelCoding(all, stored, group, layout);
 
+  // A MiB of nodes at a time, each written in place: the buffer has room for one more.
+  constexpr size_t kFlushBytes = size_t{1} << 20;
   std::vector<uint8_t> bytes = compactLevelPrefix(coding, group, rootTransform);
+  size_t used = bytes.size();
+  bytes.resize(kFlushBytes + kNodeRoom);
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (size_t k = 0; k < order.size(); ++k) {
@@ -324,16 +345,17 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       places[s] = placeOf[level.children[c].node];
       transforms[s] = level.children[c].transform;
     }
-    const uint64_t at = written + bytes.size();
-    appendNode(bytes, coding, group, level.masks[i], places.data(), transforms.data());
-    offsetOf[i] = compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at);
-    if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
-      write(bytes);
-      written += bytes.size();
-      bytes.clear();
+    const size_t size =
+        writeNode(bytes.data() + used, coding, group, level.masks[i], places.data(), transforms.data());
+    offsetOf[i] = compact::place(written + used - compact::kLevelPrefixBytes, size);
+    used += size;
+    if (used >= kFlushBytes) {  // a node ends on a byte: flush between nodes
+      write({bytes.data(), used});
+      written += used;
+      used = 0;
     }
   }
-  write(bytes);
+  write({bytes.data(), used});
   return offsetOf;
 }
 

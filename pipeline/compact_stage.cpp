@@ -343,6 +343,7 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   std::vector<PlainNode> batch(kBatchNodes);
   std::vector<NodeClass> classes;
   std::vector<uint64_t> hashes;  // of the classes' keys, computed on the threads
+  std::vector<CosetLeast> cosets(static_cast<size_t>(threads));  // one per thread
   for (uint64_t word = 0; !reader.done();) {
     size_t count = 0;
     while (!reader.done() && count < kBatchNodes) {
@@ -398,7 +399,8 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
     const size_t share = (count + size_t(threads) - 1) / size_t(threads);
     onThreads(threads, [&](int t) {
       for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
-        classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
+        classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers,
+                                 &cosets[size_t(t)]);
         hashes[i] = hashOf(classes[i].representative);
       }
     });
@@ -897,6 +899,7 @@ std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGrou
     std::vector<PlainNode> batch;
     std::vector<uint64_t> at;
     std::vector<NodeClass> classOf;
+    std::vector<CosetLeast> cosets(static_cast<size_t>(threads));  // one per thread
     uint64_t word = 0;
     uint32_t node = 0;
     ResolvedChild child{};
@@ -924,7 +927,8 @@ std::unique_ptr<SpilledMap> spillInterior(const LevelSource& plain, SymmetryGrou
       const size_t share = (batch.size() + size_t(threads) - 1) / size_t(threads);
       onThreads(threads, [&](int t) {
         for (size_t i = size_t(t) * share; i < std::min(batch.size(), size_t(t + 1) * share); ++i)
-          classOf[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers);
+          classOf[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers,
+                                   &cosets[size_t(t)]);
       });
       for (size_t i = 0; i < batch.size(); ++i)
         folding.push({classOf[i].representative, classOf[i].stabilizer, at[i],
