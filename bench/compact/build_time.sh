@@ -14,6 +14,10 @@
 # build runs in the same turns ("compact (base)"), its bytes checked
 # against this build's (SAME_BYTES=0: not checked, for a BASE that writes
 # another layout).
+# STAGE_ROUNDS=N (with BASE) also times the compact stage alone
+# (bench/compact/stage_time, one thread) on each plain file, N single runs
+# of BASE's libraries and of this build's in turns, the least CPU of each:
+# the stage's own cost, steadier than the whole build's.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 top=$(cd "$here/../.." && pwd)
@@ -31,8 +35,15 @@ if [ -n "${BASE:-}" ]; then
   [ -x "$BASE/svodag" ] || { echo "build_time.sh: $BASE/svodag is missing" >&2; exit 1; }
   kinds=(plain base compact)
 fi
+stage_rounds=${STAGE_ROUNDS:-0}
+stage_time="$build/bench/stage_time"
+if [ "$stage_rounds" -gt 0 ]; then
+  [ -n "${BASE:-}" ] || { echo "build_time.sh: STAGE_ROUNDS needs BASE" >&2; exit 1; }
+  [ -x "$stage_time" ] || { echo "build_time.sh: $stage_time is missing; build first (ninja stage_time)" >&2; exit 1; }
+fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+stages=()  # the stage-alone table's rows
 
 echo "load average at the start: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo
@@ -65,9 +76,29 @@ for mesh in "${meshes[@]}"; do
             { echo "build_time.sh: $name at depth $depth: the compact bytes differ from BASE's" >&2; exit 1; }
           rm -f "$work/$name-$depth-base.svdag"
         fi
+        if [ "$kind" = plain ] && [ "$stage_rounds" -gt 0 ]; then
+          mv "$out" "$work/$name-$depth-stage.svdag"
+        fi
         [ "$kind" = base ] || rm -f "$out"
       done
     done
+    if [ "$stage_rounds" -gt 0 ]; then
+      declare -A stage=()
+      for ((round = 0; round < stage_rounds; round++)); do
+        for kind in base compact; do
+          lib=$build/pipeline:$build/formats:$build/core
+          [ "$kind" = base ] && lib=$BASE
+          s=$(LD_LIBRARY_PATH=$lib "$stage_time" "$work/$name-$depth-stage.svdag" 1 |
+            sed 's/.*least \([0-9.]*\).*/\1/')
+          if [ -z "${stage[$kind]:-}" ] || python3 -c "import sys; sys.exit(not $s < ${stage[$kind]})"; then
+            stage[$kind]=$s
+          fi
+        done
+      done
+      rm -f "$work/$name-$depth-stage.svdag"
+      stages+=("| $name | $((1 << depth))³ | ${stage[base]} | ${stage[compact]} | $(python3 -c "print(f'{${stage[compact]} / ${stage[base]}:.2f}')") |")
+      unset stage
+    fi
     for kind in "${kinds[@]}"; do
       ratio=$(python3 -c "print(f'{${cpu[$kind]} / ${cpu[plain]}:.2f}')")
       wratio=$(python3 -c "print(f'{${wall[$kind]} / ${wall[plain]}:.2f}')")
@@ -78,5 +109,13 @@ for mesh in "${meshes[@]}"; do
     unset cpu wall rss bytes
   done
 done
+if [ ${#stages[@]} -gt 0 ]; then
+  echo
+  echo "The compact stage alone, least CPU s of $stage_rounds single runs in turns:"
+  echo
+  echo "| mesh | grid | stage, base | stage, this build | ÷ base |"
+  echo "|---|---|---:|---:|---:|"
+  printf '%s\n' "${stages[@]}"
+fi
 echo
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
