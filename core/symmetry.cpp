@@ -488,9 +488,9 @@ NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
       const SymChild& kid = kids[slot];
       const int t = compose[kid.transform];
       image[k] = uint64_t(kid.node) << 8 |
-                 (!symmetricKids        ? uint8_t(t)
-                  : cosetLeast[slot]    ? cosetLeast[slot][t]
-                                        : normalizedTransform(t, kidStabilizers[slot]));
+                 (!symmetricKids     ? uint8_t(t)
+                  : cosetLeast[slot] ? cosetLeast[slot][t]
+                                     : normalizedTransform(t, kidStabilizers[slot]));
       if (order == 0 && image[k] != best[k]) {
         if (image[k] > best[k]) break;
         order = -1;

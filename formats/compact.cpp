@@ -125,8 +125,7 @@ size_t writeNode(uint8_t* out, const CompactCoding& coding, SymmetryGroup group,
     if (!(mask >> o & 1)) continue;
     const uint64_t position = compact::placePosition(places[slot]);
     values[slot] = position << tbits | transforms[slot];
-    const bool follower =
-        follows && slot > 0 && position == compact::placeEnd(places[furthest]);
+    const bool follower = follows && slot > 0 && position == compact::placeEnd(places[furthest]);
     codes[slot] = follower ? 3 : codeFor(widths, values[slot]);
     if (position > compact::placePosition(places[furthest])) furthest = slot;
     header |= uint32_t(codes[slot]) << (2 * o);
@@ -345,8 +344,8 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       places[s] = placeOf[level.children[c].node];
       transforms[s] = level.children[c].transform;
     }
-    const size_t size =
-        writeNode(bytes.data() + used, coding, group, level.masks[i], places.data(), transforms.data());
+    const size_t size = writeNode(bytes.data() + used, coding, group, level.masks[i], places.data(),
+                                  transforms.data());
     offsetOf[i] = compact::place(written + used - compact::kLevelPrefixBytes, size);
     used += size;
     if (used >= kFlushBytes) {  // a node ends on a byte: flush between nodes
