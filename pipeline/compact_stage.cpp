@@ -313,13 +313,13 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
 
 // Plain nodes read and classified at a time, on the threads.
 constexpr size_t kBatchNodes = 16384;
-// How many keys ahead the fold prefetches their first slots: about a miss's
+// How many keys apart the fold's three prefetch steps are: about a miss's
 // latency of folding work.
 constexpr size_t kFoldAhead = 16;
 // The same for the map of the level below, in nodes (up to 8 children each),
 // and for the node starts of the level below.
-constexpr size_t kMapAhead = 4;
-constexpr size_t kStartsAhead = 4;
+constexpr size_t kMapAhead = 16;
+constexpr size_t kStartsAhead = 16;
 
 // One plain node as read: its child mask and its children's classes.
 struct PlainNode {
@@ -405,9 +405,10 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
       }
     });
     for (size_t i = 0; i < count; ++i) {
-      if (i + kFoldAhead < count) folder.prefetch(hashes[i + kFoldAhead]);
-      folder.prefetchMatch(hashes[std::min(i + kFoldAhead / 2, count - 1)]);
-      folder.prefetchChildren(hashes[std::min(i + kFoldAhead / 4, count - 1)]);
+      // Three steps, each read kFoldAhead keys after the one before asked for it.
+      folder.prefetch(hashes[std::min(i + 3 * kFoldAhead, count - 1)]);
+      folder.prefetchMatch(hashes[std::min(i + 2 * kFoldAhead, count - 1)]);
+      folder.prefetchChildren(hashes[std::min(i + kFoldAhead, count - 1)]);
       const NodeClass& cls = classes[i];
       id.push_back(folder.add(cls.representative, hashes[i], cls.stabilizer));
       map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
