@@ -469,13 +469,28 @@ NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
   const std::array<uint64_t, 8>& bySlot = firstSlotCandidates(groupSize(group))[mask];
   uint64_t candidates = 0;
   uint32_t firstNode = UINT32_MAX;
+  int firstSlots = 0, firstSlot = 0;  // the slots that hold it
   for (int s = 0; s < n; ++s) {
     if (bySlot[s] == 0) continue;
-    if (kids[s].node < firstNode) firstNode = kids[s].node, candidates = 0;
-    if (kids[s].node == firstNode) candidates |= bySlot[s];
+    if (kids[s].node < firstNode) firstNode = kids[s].node, candidates = 0, firstSlots = 0;
+    if (kids[s].node == firstNode) candidates |= bySlot[s], ++firstSlots, firstSlot = s;
   }
   uint64_t best[8];    // the least image's children so far
   uint64_t least = 0;  // transforms giving the representative
+  if (firstSlots == 1 && !symmetricKids) {
+    // Every candidate puts that one child first, each under another
+    // transform (compose is a group's table): the least first child names
+    // the one least image, and only it is built.
+    const int from = kids[firstSlot].transform;
+    int leastFirst = kGroupMax;
+    for (uint64_t left = candidates; left; left &= left - 1) {
+      const int g = std::countr_zero(left);
+      if (tab.compose[g][from] < leastFirst)
+        leastFirst = tab.compose[g][from], least = uint64_t{1} << g;
+    }
+    candidates = least;
+    least = 0;
+  }
   for (uint64_t left = candidates; left; left &= left - 1) {
     const int g = std::countr_zero(left);
     const uint8_t* compose = tab.compose[g];
