@@ -1,6 +1,7 @@
 #include "core/symmetry.h"
 
 #include <algorithm>
+#include <cstring>
 #include <array>
 #include <bit>
 #include <numeric>
@@ -434,24 +435,58 @@ LeafClass classOfLeaf(SymmetryGroup group, uint64_t mask) {
 // classOf for an interior node, comparing each candidate's image with the
 // least so far child by child and dropping it at the first greater child:
 // every candidate gives the same (least) mask, so the children decide.
+const uint8_t* CosetLeast::least(uint64_t stabilizer) {
+  Entry& entry = entries_[(stabilizer * 0x9e3779b97f4a7c15u) >> 58];
+  if (entry.stabilizer != stabilizer) {
+    entry.stabilizer = stabilizer;
+    for (int t = 0; t < kGroupMax; ++t) entry.least[t] = normalizedTransform(t, stabilizer);
+  }
+  return entry.least;
+}
+
 NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
-                      const uint64_t* kidStabilizers) {
+                      const uint64_t* kidStabilizers, CosetLeast* cosets) {
   const Tables& tab = tables();
   const int n = childCount(mask);
   // Most children's classes have no symmetry: their transforms need no normalising.
   bool symmetricKids = false;
   for (int s = 0; s < n; ++s) symmetricKids |= kidStabilizers[s] != 1;
+  // Where they do, the least of each coset from a table per child (copied:
+  // two children's stabilizers may share the cache's entry).
+  uint8_t cosetTables[8][kGroupMax];
+  const uint8_t* cosetLeast[8] = {};
+  if (symmetricKids && cosets)
+    for (int s = 0; s < n; ++s)
+      if (kidStabilizers[s] != 1) {
+        std::memcpy(cosetTables[s], cosets->least(kidStabilizers[s]), kGroupMax);
+        cosetLeast[s] = cosetTables[s];
+      }
   // The candidates that put a child of the least class first.
   const std::array<uint64_t, 8>& bySlot = firstSlotCandidates(groupSize(group))[mask];
   uint64_t candidates = 0;
   uint32_t firstNode = UINT32_MAX;
+  int firstSlots = 0, firstSlot = 0;  // the slots that hold it
   for (int s = 0; s < n; ++s) {
     if (bySlot[s] == 0) continue;
-    if (kids[s].node < firstNode) firstNode = kids[s].node, candidates = 0;
-    if (kids[s].node == firstNode) candidates |= bySlot[s];
+    if (kids[s].node < firstNode) firstNode = kids[s].node, candidates = 0, firstSlots = 0;
+    if (kids[s].node == firstNode) candidates |= bySlot[s], ++firstSlots, firstSlot = s;
   }
   uint64_t best[8];    // the least image's children so far
   uint64_t least = 0;  // transforms giving the representative
+  if (firstSlots == 1 && !symmetricKids) {
+    // Every candidate puts that one child first, each under another
+    // transform (compose is a group's table): the least first child names
+    // the one least image, and only it is built.
+    const int from = kids[firstSlot].transform;
+    int leastFirst = kGroupMax;
+    for (uint64_t left = candidates; left; left &= left - 1) {
+      const int g = std::countr_zero(left);
+      if (tab.compose[g][from] < leastFirst)
+        leastFirst = tab.compose[g][from], least = uint64_t{1} << g;
+    }
+    candidates = least;
+    least = 0;
+  }
   for (uint64_t left = candidates; left; left &= left - 1) {
     const int g = std::countr_zero(left);
     const uint8_t* compose = tab.compose[g];
@@ -464,7 +499,9 @@ NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
       const SymChild& kid = kids[slot];
       const int t = compose[kid.transform];
       image[k] = uint64_t(kid.node) << 8 |
-                 (symmetricKids ? normalizedTransform(t, kidStabilizers[slot]) : uint8_t(t));
+                 (!symmetricKids     ? uint8_t(t)
+                  : cosetLeast[slot] ? cosetLeast[slot][t]
+                                     : normalizedTransform(t, kidStabilizers[slot]));
       if (order == 0 && image[k] != best[k]) {
         if (image[k] > best[k]) break;
         order = -1;

@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/prefetch.h"
 #include "formats/compact_walk.h"
 
 namespace svodag {
@@ -66,39 +67,43 @@ std::array<uint8_t, 3> chooseWidths(const std::array<uint64_t, 65>& needing, int
   return best;
 }
 
+// The first width that holds the value, 1-based. The widths ascend and the
+// widest set one holds every reference (a third width of 0: the second
+// does), so it counts the widths below what the value needs, without a branch.
 int codeFor(const std::array<uint8_t, 3>& widths, uint64_t value) {
   const int needed = bitsFor(value);
-  for (int k = 0; k < 3; ++k)
-    if (widths[k] != 0 && needed <= widths[k]) return k + 1;
-  return 0;  // unreachable: the widest width covers every reference
+  return 1 + int(needed > widths[0]) + int(needed > widths[1]);
 }
 
-// A node's bits, least significant first, padded with zero bits to a byte
-// by finish().
-class BitWriter {
+// A node's bits, least significant first, stored a word per 64 bits into
+// room for the largest node (a 16-bit header and 8 references of 64 bits,
+// and the last word's store past its end), zero bits padding the last byte.
+constexpr size_t kNodeRoom = 2 + 8 * 8 + 8;
+class NodeBits {
  public:
-  explicit BitWriter(std::vector<uint8_t>& out) : out_(out) {}
+  explicit NodeBits(uint8_t* out) : out_(out) {}
   void put(uint64_t value, int bits) {
     if (bits < 64) value &= (uint64_t{1} << bits) - 1;
-    if (bits > 32) {
-      putSmall(value & 0xffffffffu, 32);
-      value >>= 32, bits -= 32;
+    acc_ |= value << pending_;
+    if (pending_ + bits < 64) {
+      pending_ += bits;
+      return;
     }
-    putSmall(value, bits);
+    std::memcpy(out_ + size_, &acc_, 8);  // little-endian: the first bits first
+    size_ += 8;
+    acc_ = pending_ == 0 ? 0 : value >> (64 - pending_);
+    pending_ += bits - 64;
   }
-  void finish() {
-    if (pending_ > 0) out_.push_back(uint8_t(acc_));
-    acc_ = 0, pending_ = 0;
+  // The node's bytes, the last padded.
+  size_t finish() {
+    std::memcpy(out_ + size_, &acc_, 8);
+    return size_ + size_t((pending_ + 7) / 8);
   }
 
  private:
-  void putSmall(uint64_t value, int bits) {  // bits <= 32, fewer than 8 pending: fits in 64
-    acc_ |= value << pending_;
-    pending_ += bits;
-    for (; pending_ >= 8; pending_ -= 8, acc_ >>= 8) out_.push_back(uint8_t(acc_));
-  }
-  std::vector<uint8_t>& out_;
+  uint8_t* out_;
   uint64_t acc_ = 0;
+  size_t size_ = 0;
   int pending_ = 0;
 };
 
@@ -106,30 +111,34 @@ class BitWriter {
 // references; `places[s]`, `transforms[s]`: the s-th child's. In layout 1 a
 // child whose position is the end of the earlier sibling's child furthest
 // into the level below gets code 3 and only its transform's bits.
-void appendNode(std::vector<uint8_t>& bytes, const CompactCoding& coding, SymmetryGroup group,
-                uint8_t mask, const uint64_t* places, const uint8_t* transforms) {
+// Written at `out`, which has kNodeRoom bytes; returns the node's size.
+size_t writeNode(uint8_t* out, const CompactCoding& coding, SymmetryGroup group, uint8_t mask,
+                 const uint64_t* places, const uint8_t* transforms) {
   const int tbits = transformBits(group);
   const std::array<uint8_t, 3>& widths = coding.widths;
-  const int layout = coding.layout;
+  const bool follows = coding.layout == compact::kLayoutFollows;
   uint32_t header = 0;
   std::array<int, 8> codes{};
   std::array<uint64_t, 8> values{};
-  int slot = 0;
+  int slot = 0, furthest = 0;  // compactChildFollows' furthest child, kept as the children go
   for (int o = 0; o < 8; ++o) {
     if (!(mask >> o & 1)) continue;
-    values[slot] = compact::placePosition(places[slot]) << tbits | transforms[slot];
-    codes[slot] = compactChildFollows(layout, places, slot) ? 3 : codeFor(widths, values[slot]);
+    const uint64_t position = compact::placePosition(places[slot]);
+    values[slot] = position << tbits | transforms[slot];
+    const bool follower = follows && slot > 0 && position == compact::placeEnd(places[furthest]);
+    codes[slot] = follower ? 3 : codeFor(widths, values[slot]);
+    if (position > compact::placePosition(places[furthest])) furthest = slot;
     header |= uint32_t(codes[slot]) << (2 * o);
     ++slot;
   }
-  BitWriter bits(bytes);
+  NodeBits bits(out);
   bits.put(header, 16);
   for (int s = 0; s < slot; ++s)
-    if (codes[s] == 3 && layout == compact::kLayoutFollows)
+    if (codes[s] == 3 && follows)
       bits.put(transforms[s], tbits);
     else
       bits.put(values[s], widths[codes[s] - 1]);
-  bits.finish();
+  return bits.finish();
 }
 
 // Each level's nodes in stored order: most referenced first, then canonical index.
@@ -220,12 +229,19 @@ std::vector<uint8_t> compactLevelPrefix(const CompactCoding& coding, SymmetryGro
 void appendCompactNode(std::vector<uint8_t>& bytes, const CompactCoding& coding,
                        SymmetryGroup group, uint8_t mask, const uint64_t* places,
                        const uint8_t* transforms) {
-  appendNode(bytes, coding, group, mask, places, transforms);
+  const size_t at = bytes.size();
+  bytes.resize(at + kNodeRoom);
+  bytes.resize(at + writeNode(bytes.data() + at, coding, group, mask, places, transforms));
 }
 
-std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
+namespace {
+
+// compactStoredOrder with counts of type Count (4 bytes where they fit: the
+// counts are read at random, twice).
+template <class Count>
+std::vector<uint32_t> storedOrderCounted(uint64_t nodes, const SymLevel& above, int layout,
                                          std::span<const uint32_t> aboveByRank) {
-  std::vector<uint64_t> count(nodes, 0);
+  std::vector<Count> count(nodes, 0);
   for (const SymChild& c : above.children) ++count[c.node];
   std::vector<uint32_t> order(nodes);
   const uint64_t most = nodes == 0 ? 0 : *std::max_element(count.begin(), count.end());
@@ -244,13 +260,34 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, 
   // The run referenced once, in its parents' canonical order, then octant.
   size_t once = 0;
   while (once < order.size() && count[order[once]] > 1) ++once;
+  // The parents in canonical order are at random in `above`, and so their
+  // children's counts: asked for a few parents ahead, each a step further on.
   const uint64_t parents = above.nodeCount();
+  constexpr uint64_t kAhead = 16;
+  auto parentAt = [&](uint64_t p) {
+    p = std::min(p, parents - 1);
+    return aboveByRank.empty() ? p : aboveByRank[p];
+  };
   for (uint64_t p = 0; p < parents; ++p) {
-    const uint64_t node = aboveByRank.empty() ? p : aboveByRank[p];
+    prefetchLine(&above.firstChild[parentAt(p + kAhead)]);
+    prefetchLine(above.children.data() + above.firstChild[parentAt(p + kAhead / 2)]);
+    const uint64_t soon = parentAt(p + kAhead / 4);
+    for (uint64_t c = above.firstChild[soon]; c < above.firstChild[soon + 1]; ++c)
+      prefetchLine(&count[above.children[c].node]);
+    const uint64_t node = parentAt(p);
     for (uint64_t c = above.firstChild[node]; c < above.firstChild[node + 1]; ++c)
       if (count[above.children[c].node] == 1) order[once++] = above.children[c].node;
   }
   return order;
+}
+
+}  // namespace
+
+std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, int layout,
+                                         std::span<const uint32_t> aboveByRank) {
+  if (above.children.size() <= UINT32_MAX)
+    return storedOrderCounted<uint32_t>(nodes, above, layout, aboveByRank);
+  return storedOrderCounted<uint64_t>(nodes, above, layout, aboveByRank);
 }
 
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
@@ -261,26 +298,31 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   // The nodes are visited in stored order and their children's references
   // looked up at random: the loops ask for what they read a few steps ahead
   // (clamped, not branched on: GCC drops a prefetch under a condition).
-  constexpr size_t kAhead = 16;
+  constexpr size_t kAhead = 32;
   std::array<uint64_t, 65> all{}, stored{};  // references needing 1..64 bits; of them not following
   const uint64_t nodeCount = level.nodeCount();
   for (uint64_t i = 0; i < nodeCount; ++i) {
     const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
-    std::array<uint64_t, 8> places;
+    uint64_t furthestPosition = 0, furthestEnd = 0;  // compactChildFollows' furthest child
     for (uint64_t s = 0; s < n; ++s) {
-      __builtin_prefetch(
+      prefetchLine(
           &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
-      places[s] = placeOf[level.children[first + s].node];
-      const int bits =
-          bitsFor(compact::placePosition(places[s]) << tbits | level.children[first + s].transform);
+      const uint64_t place = placeOf[level.children[first + s].node];
+      const uint64_t position = compact::placePosition(place);
+      const int bits = bitsFor(position << tbits | level.children[first + s].transform);
       ++all[size_t(bits)];
-      if (!compactChildFollows(compact::kLayoutFollows, places.data(), int(s)))
-        ++stored[size_t(bits)];
+      if (s == 0 || position != furthestEnd) ++stored[size_t(bits)];
+      if (s == 0 || position > furthestPosition)
+        furthestPosition = position, furthestEnd = compact::placeEnd(place);
     }
   }
   const CompactCoding coding = compactLevelCoding(all, stored, group, layout);
 
+  // A MiB of nodes at a time, each written in place: the buffer has room for one more.
+  constexpr size_t kFlushBytes = size_t{1} << 20;
   std::vector<uint8_t> bytes = compactLevelPrefix(coding, group, rootTransform);
+  size_t used = bytes.size();
+  bytes.resize(kFlushBytes + kNodeRoom);
   uint64_t written = 0;  // bytes handed to `write`, prefix included
   std::vector<uint64_t> offsetOf(level.nodeCount());
   for (size_t k = 0; k < order.size(); ++k) {
@@ -289,12 +331,12 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
     const uint32_t far = order[std::min(k + 2 * kAhead, order.size() - 1)];
     const uint32_t near = order[std::min(k + kAhead, order.size() - 1)];
     const uint32_t next = order[std::min(k + kAhead / 2, order.size() - 1)];
-    __builtin_prefetch(&level.firstChild[far]);
-    __builtin_prefetch(&level.masks[far]);
-    __builtin_prefetch(level.children.data() + level.firstChild[near]);
-    __builtin_prefetch(level.children.data() + level.firstChild[near + 1] - 1);
+    prefetchLine(&level.firstChild[far]);
+    prefetchLine(&level.masks[far]);
+    prefetchLine(level.children.data() + level.firstChild[near]);
+    prefetchLine(level.children.data() + level.firstChild[near + 1] - 1);
     for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
-      __builtin_prefetch(&placeOf[level.children[c].node]);
+      prefetchLine(&placeOf[level.children[c].node]);
     const uint32_t i = order[k];
     std::array<uint64_t, 8> places;
     std::array<uint8_t, 8> transforms;
@@ -302,16 +344,17 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       places[s] = placeOf[level.children[c].node];
       transforms[s] = level.children[c].transform;
     }
-    const uint64_t at = written + bytes.size();
-    appendNode(bytes, coding, group, level.masks[i], places.data(), transforms.data());
-    offsetOf[i] = compact::place(at - compact::kLevelPrefixBytes, written + bytes.size() - at);
-    if (bytes.size() >= (size_t{1} << 20)) {  // a node ends on a byte: flush between nodes
-      write(bytes);
-      written += bytes.size();
-      bytes.clear();
+    const size_t size = writeNode(bytes.data() + used, coding, group, level.masks[i], places.data(),
+                                  transforms.data());
+    offsetOf[i] = compact::place(written + used - compact::kLevelPrefixBytes, size);
+    used += size;
+    if (used >= kFlushBytes) {  // a node ends on a byte: flush between nodes
+      write({bytes.data(), used});
+      written += used;
+      used = 0;
     }
   }
-  write(bytes);
+  write({bytes.data(), used});
   return offsetOf;
 }
 
