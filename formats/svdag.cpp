@@ -564,4 +564,8 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
   return header.headerChecksum;
 }
 
+uint64_t levelByteCount(const LevelSource& level) {
+  return level.file.empty() ? level.bytes.size() : fileBytes(level.file);
+}
+
 }  // namespace svodag

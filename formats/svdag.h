@@ -100,6 +100,8 @@ struct LevelSource {
   std::string file;
   uint64_t nodes = 0;
 };
+// The level's size in bytes, in memory or on disk.
+uint64_t levelByteCount(const LevelSource& level);
 
 // The colours of one octree level (0 = the root cell .. depth = the voxels),
 // in the Morton order of the level's occupied cells: one 3-byte sRGB triple

@@ -1222,9 +1222,7 @@ void compactSpilling(int from, const std::vector<LevelSource>& plain,
 }
 
 // A plain level's 32-bit words, in memory or in its file.
-uint64_t wordsOf(const LevelSource& level) {
-  return (level.file.empty() ? level.bytes.size() : fileBytes(level.file)) / 4;
-}
+uint64_t wordsOf(const LevelSource& level) { return levelByteCount(level) / 4; }
 
 // At least what the in-memory path's vectors would hold at once while it
 // reduces plain level g, were every node of it its own class (classes are

@@ -564,8 +564,7 @@ std::vector<LevelSource> compactStage(const BuildContext& c, const std::vector<L
                                       BuildReport& report) {
   const uint64_t plainBytes = [&] {
     uint64_t bytes = 0;
-    for (const LevelSource& level : plain)
-      bytes += level.file.empty() ? level.bytes.size() : fileBytes(level.file);
+    for (const LevelSource& level : plain) bytes += levelByteCount(level);
     return bytes;
   }();
   // The compact levels are smaller than the plain ones they come from.
