@@ -911,11 +911,7 @@ struct Server::State {
         std::filesystem::remove(req.uploadPath, ignored);
         return cannotStoreUpload(c, req, err);
       }
-      uploadFolder.path = folder;
-      auto failInFolder = [&](unsigned status, const std::string& message) {
-        std::filesystem::remove_all(folder, ignored);
-        return fail(status, message);
-      };
+      uploadFolder.path = folder;             // from here on, gone with any answer but the job's
       std::string mesh = "upload." + format;  // the build reads the format from the extension
       if (archive) {
         try {
@@ -925,15 +921,14 @@ struct Server::State {
               j.contains("mesh") ? std::optional<std::string>(j["mesh"].get<std::string>())
                                  : std::nullopt);
         } catch (const ArchiveRefusal& refusal) {
-          return failInFolder(unsigned(refusal.status), refusal.message);
+          return fail(unsigned(refusal.status), refusal.message);
         }
         std::filesystem::remove(req.uploadPath, ignored);
       } else {
         std::error_code moved;
         std::filesystem::rename(req.uploadPath, folder + "/" + mesh, moved);
         if (moved)
-          return failInFolder(MHD_HTTP_INSUFFICIENT_STORAGE,
-                              "cannot store the upload: " + moved.message());
+          return fail(MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload: " + moved.message());
       }
       req.uploadPath.clear();
       build.inputPath = folder + "/" + mesh;
@@ -946,9 +941,8 @@ struct Server::State {
     try {
       submitted = jobs.submit(build);
     } catch (const Error& e) {
-      // The job's record failed: its upload goes with the answer, whose
-      // status says by what (a full disk, a database another process holds).
-      if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
+      // The job's record failed: its upload goes with the answer (uploadFolder),
+      // whose status says by what (a full disk, a database another process holds).
       const auto* database = dynamic_cast<const JobsDatabaseError*>(&e);
       if (database && e.diskFull())
         return sendError(c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
@@ -966,10 +960,7 @@ struct Server::State {
       return sendError(c, req, MHD_HTTP_INTERNAL_SERVER_ERROR,
                        std::string("cannot record the job: ") + e.what());
     }
-    if (!submitted) {
-      if (build.uploaded) std::filesystem::remove_all(uploadOf(build), ignored);
-      return queueFull(c, req);
-    }
+    if (!submitted) return queueFull(c, req);
     uploadFolder.kept = true;
     const std::string& id = *submitted;
     const std::string location = "/v1/builds/" + id;
