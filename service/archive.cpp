@@ -110,6 +110,42 @@ class Utf8NamesHere {
   locale_t previous_ = LC_GLOBAL_LOCALE;
 };
 
+uint64_t littleAt(const unsigned char* p, int bytes) {
+  uint64_t value = 0;
+  for (int i = bytes - 1; i >= 0; --i) value = value << 8 | p[i];
+  return value;
+}
+
+// The bytes of a zip's central directory as libarchive walks them: from the
+// end-of-directory record (the last one in the file's last 64 KiB + 22 bytes
+// whose directory fits before it, as libarchive finds it) back by its size,
+// or by the zip64 record's where a locator names one; 0: none found
+// (libarchive names that fault).
+uint64_t zipDirectoryBytes(int fd) {
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || st.st_size < 22) return 0;
+  const uint64_t size = uint64_t(st.st_size);
+  const uint64_t tailStart = size > 65557 ? size - 65557 : 0;
+  std::vector<unsigned char> tail(size - tailStart);
+  if (::pread(fd, tail.data(), tail.size(), off_t(tailStart)) != ssize_t(tail.size())) return 0;
+  for (size_t at = tail.size() - 22 + 1; at-- > 0;) {
+    const unsigned char* p = &tail[at];
+    if (std::memcmp(p, "PK\5\6", 4) != 0) continue;
+    const uint64_t eocd = tailStart + at;
+    // A zip64 locator just before it names the zip64 record, whose size is the one read.
+    unsigned char locator[20], record[56];
+    if (eocd >= 20 && ::pread(fd, locator, 20, off_t(eocd - 20)) == 20 &&
+        std::memcmp(locator, "PK\6\7", 4) == 0 &&
+        ::pread(fd, record, 56, off_t(littleAt(locator + 8, 8))) == 56 &&
+        std::memcmp(record, "PK\6\6", 4) == 0)
+      return littleAt(record + 40, 8);
+    const uint64_t bytes = littleAt(p + 12, 4);
+    if (bytes + littleAt(p + 16, 4) > eocd) continue;  // libarchive's own sanity check
+    return bytes;
+  }
+  return 0;
+}
+
 struct ArchiveCloser {
   void operator()(archive* a) const { archive_read_free(a); }
 };
@@ -132,6 +168,15 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
                           const std::string& folder, const ArchiveLimits& limits,
                           const std::optional<std::string>& mesh) {
   const Utf8NamesHere utf8Names;  // before the reader, which keeps its conversions
+  if (format == ArchiveFormat::Zip) {
+    const Fd upload{::open(archivePath.c_str(), O_RDONLY | O_CLOEXEC)};
+    if (upload.fd < 0) refuse(500, "cannot open the upload");
+    if (const uint64_t directory = zipDirectoryBytes(upload.fd);
+        directory > ArchiveLimits::kMaxDirectoryBytes)
+      refuse(400, "the zip archive's central directory takes " + std::to_string(directory) +
+                      " bytes (at most " + std::to_string(ArchiveLimits::kMaxDirectoryBytes) +
+                      ")");
+  }
   std::unique_ptr<archive, ArchiveCloser> a(archive_read_new());
   if (format == ArchiveFormat::Zip) {
     archive_read_support_format_zip(a.get());

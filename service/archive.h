@@ -28,6 +28,10 @@ struct ArchiveLimits {
   // they inflate: a gzipped pax record of 1 MB costs 1 KB of upload, so
   // 1000 of them were 1 GB to inflate and parse for one upload.
   static constexpr uint64_t kMaxRecordBytes = 65536;
+  // A zip's central directory, which libarchive reads whole, about 150 bytes
+  // of memory an entry, before the first member: room for kMaxMembers
+  // entries of the longest names and 1 KiB of extra fields each.
+  static constexpr uint64_t kMaxDirectoryBytes = 2 << 20;
 };
 
 // What went wrong, as the client is answered: 400 (a member refused, no mesh

@@ -53,6 +53,7 @@ add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/render/colour_render_test.cpp
   ${PROJECT_SOURCE_DIR}/render/slab_test.cpp
   ${PROJECT_SOURCE_DIR}/apps/commands_test.cpp
+  ${PROJECT_SOURCE_DIR}/service/archive_test.cpp
   ${PROJECT_SOURCE_DIR}/service/catalog_test.cpp
   ${PROJECT_SOURCE_DIR}/service/child_output_test.cpp
   ${PROJECT_SOURCE_DIR}/service/http_test.cpp
