@@ -174,8 +174,7 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
     if (const uint64_t directory = zipDirectoryBytes(upload.fd);
         directory > ArchiveLimits::kMaxDirectoryBytes)
       refuse(400, "the zip archive's central directory takes " + std::to_string(directory) +
-                      " bytes (at most " + std::to_string(ArchiveLimits::kMaxDirectoryBytes) +
-                      ")");
+                      " bytes (at most " + std::to_string(ArchiveLimits::kMaxDirectoryBytes) + ")");
   }
   std::unique_ptr<archive, ArchiveCloser> a(archive_read_new());
   if (format == ArchiveFormat::Zip) {
