@@ -670,18 +670,12 @@ Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
 }
 
 SymmetryFault symmetricMinimalityFault(const SymDag& dag) {
-  if (std::string fault = structureFault(dag); !fault.empty()) return {.text = fault};
+  if (std::string fault = structureFault(dag); !fault.empty()) return {.what = fault};
   const int G = groupSize(dag.group);
   const int levels = dag.levelCount();
-  // A fault at node i of level l: "level l: node i " + what (leaves: "leaf level: leaf i ").
   const auto at = [&](int l, uint64_t i, const std::string& what, bool unsorted = false) {
-    const std::string node =
-        l + 1 == levels ? "leaf level: leaf " : "level " + std::to_string(l) + ": node ";
-    return SymmetryFault{.text = node + std::to_string(i) + " " + what,
-                         .level = l,
-                         .node = i,
-                         .what = what,
-                         .unsorted = unsorted};
+    return SymmetryFault{
+        .what = what, .level = l, .leaf = l + 1 == levels, .node = i, .unsorted = unsorted};
   };
   for (size_t i = 0; i < dag.leaves.size(); ++i) {
     if (dag.leaves[i] == 0) return at(levels - 1, i, "is empty");
@@ -731,13 +725,19 @@ SymmetryFault symmetricMinimalityFault(const SymDag& dag) {
       if (!referenced[i]) return at(l + 1, i, "is never referenced");
   }
   if (normalizedTransform(dag.rootTransform, stabs[0][0]) != dag.rootTransform)
-    return {.text = "root transform " + std::to_string(dag.rootTransform) +
+    return {.what = "root transform " + std::to_string(dag.rootTransform) +
                     " is not the least that gives the voxels"};
   return {};
 }
 
+std::string SymmetryFault::text() const {
+  if (level < 0) return what;
+  return (leaf ? "leaf level: leaf " : "level " + std::to_string(level) + ": node ") +
+         std::to_string(node) + " " + what;
+}
+
 std::string findSymmetricMinimalityFault(const SymDag& dag) {
-  return symmetricMinimalityFault(dag).text;
+  return symmetricMinimalityFault(dag).text();
 }
 
 }  // namespace svodag

@@ -133,12 +133,17 @@ Dag plainDagOf(const SymDag& dag, uint64_t maxNodes = UINT64_MAX, const std::str
 // The first fault of a SymDag that is not canonical under its group, and
 // the node it is at when it is at one (a file's reader names that node's byte).
 struct SymmetryFault {
-  std::string text;   // empty: none; e.g. "level 3: node 5 is not the least of its class ..."
-  int level = -1;     // the node's level (levelCount() - 1: the leaves); -1: at no node
+  std::string what;   // empty: none; at a node, the words after its name ("is not the least ...")
+  int level = -1;     // the node's level; -1: at no node (the structure, the root transform)
+  bool leaf = false;  // the level is the leaves'
   uint64_t node = 0;  // its index in the level's canonical order
-  std::string what;   // the text after the node's name ("is not the least ...")
   // Where the node is not after the one before it (node - 1) in the sorted level.
   bool unsorted = false;
+
+  explicit operator bool() const { return !what.empty(); }
+  // The whole fault, e.g. "level 3: node 5 is not the least of its class ...",
+  // "leaf level: leaf 9 is empty"; empty: none.
+  std::string text() const;
 };
 SymmetryFault symmetricMinimalityFault(const SymDag& dag);
 

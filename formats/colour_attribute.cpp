@@ -10,6 +10,7 @@
 #endif
 
 #include "core/error.h"
+#include "core/little_endian.h"
 #include "formats/compact_walk.h"
 
 namespace svodag {
@@ -117,14 +118,10 @@ uint64_t readBits(std::span<const uint8_t> bytes, uint64_t bit, int width) {
 }
 
 uint64_t readU64(std::span<const uint8_t> bytes, uint64_t at) {
-  uint64_t v;
-  std::memcpy(&v, bytes.data() + at, 8);
-  return v;
+  return loadLittle(bytes.data() + at, 8);
 }
 uint32_t readU32(std::span<const uint8_t> bytes, uint64_t at) {
-  uint32_t v;
-  std::memcpy(&v, bytes.data() + at, 4);
-  return v;
+  return uint32_t(loadLittle(bytes.data() + at, 4));
 }
 
 int stepOf(int maxError) { return 2 * maxError + 1; }

@@ -9,22 +9,13 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/little_endian.h"
 #include "core/prefetch.h"
 #include "formats/compact_walk.h"
 
 namespace svodag {
 
 namespace {
-
-void putLittle(std::vector<uint8_t>& out, uint64_t value, int bytes) {
-  for (int i = 0; i < bytes; ++i) out.push_back(uint8_t(value >> (8 * i)));
-}
-
-uint64_t getLittle(const uint8_t* at, int bytes) {
-  uint64_t value = 0;
-  for (int i = 0; i < bytes; ++i) value |= uint64_t(at[i]) << (8 * i);
-  return value;
-}
 
 int bitsFor(uint64_t value) { return std::max(1, 64 - std::countl_zero(value)); }
 
@@ -372,7 +363,7 @@ CompactLevels encodeCompact(const SymDag& dag, int layout) {
     std::vector<uint8_t>& bytes = out.levels.back();
     for (size_t k = 0; k < order.back().size(); ++k) {
       placeOf[order.back()[k]] = compact::place(k, 1);
-      putLittle(bytes, dag.leaves[order.back()[k]], 8);
+      appendLittle(bytes, dag.leaves[order.back()[k]], 8);
     }
     out.nodes.back() = dag.leaves.size();
   }
@@ -529,7 +520,7 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
   const std::span<const uint8_t> leafBytes = levels.back();
   std::vector<uint64_t> storedLeaves(leafBytes.size() / 8);
   for (size_t i = 0; i < storedLeaves.size(); ++i)
-    storedLeaves[i] = getLittle(&leafBytes[8 * i], 8);
+    storedLeaves[i] = loadLittle(&leafBytes[8 * i], 8);
 
   // Bottom-up in stored order: each level's nodes with their children as
   // indices into the level below's stored order. The structure is checked:
@@ -628,14 +619,13 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
       level.firstChild.push_back(level.children.size());
     }
   }
-  if (const SymmetryFault fault = symmetricMinimalityFault(dag); !fault.text.empty()) {
-    if (fault.level < 0) fail(name, -1, count, "not canonical: " + fault.text);
+  if (const SymmetryFault fault = symmetricMinimalityFault(dag)) {
+    if (fault.level < 0) fail(name, -1, count, "not canonical: " + fault.what);
     const auto nodeAt = [&](uint64_t canonical) {
       const uint32_t stored = storedOf[size_t(fault.level)][canonical];
-      return fault.level + 1 == count
-                 ? "leaf " + std::to_string(stored) + " (byte " +
-                       std::to_string(8 * uint64_t(stored)) + ")"
-                 : "node at byte " + std::to_string(starts[size_t(fault.level)][stored]);
+      return fault.leaf ? "leaf " + std::to_string(stored) + " (byte " +
+                              std::to_string(8 * uint64_t(stored)) + ")"
+                        : "node at byte " + std::to_string(starts[size_t(fault.level)][stored]);
     };
     // Sorted here, a node not after the one before it is equal to it.
     fail(name, fault.level, count,
@@ -687,7 +677,7 @@ bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int dep
     world = composeTransforms(world, int(value & ((uint64_t{1} << tbits) - 1)));
     at = value >> tbits;
   }
-  const uint64_t mask = getLittle(levels.back().data() + 8 * at, 8);
+  const uint64_t mask = loadLittle(levels.back().data() + 8 * at, 8);
   const int bit = int(x & 1) | int(y & 1) << 1 | int(z & 1) << 2 | int(x >> 1 & 1) << 3 |
                   int(y >> 1 & 1) << 4 | int(z >> 1 & 1) << 5;
   return mask >> transformBrickBit(inverseTransform(world), bit) & 1;
@@ -726,10 +716,10 @@ std::string compactEncodingName(SymmetryGroup group) {
 
 std::vector<uint8_t> compactBuffer(const CompactLevels& levels) {
   std::vector<uint8_t> out;
-  putLittle(out, uint64_t(levels.depth), 8);
+  appendLittle(out, uint64_t(levels.depth), 8);
   for (size_t l = 0; l < levels.levels.size(); ++l) {
-    putLittle(out, levels.levels[l].size(), 8);
-    putLittle(out, levels.nodes[l], 8);
+    appendLittle(out, levels.levels[l].size(), 8);
+    appendLittle(out, levels.nodes[l], 8);
   }
   for (const auto& level : levels.levels) out.insert(out.end(), level.begin(), level.end());
   return out;
@@ -737,7 +727,7 @@ std::vector<uint8_t> compactBuffer(const CompactLevels& levels) {
 
 SymDag parseCompactBuffer(std::span<const uint8_t> bytes, const std::string& name) {
   if (bytes.size() < 8) fail(name, -1, 0, "shorter than its 8-byte depth");
-  const uint64_t depth = getLittle(bytes.data(), 8);
+  const uint64_t depth = loadLittle(bytes.data(), 8);
   if (depth < uint64_t(kMinDepth) || depth > uint64_t(kMaxDepth))
     fail(name, -1, 0, "depth " + std::to_string(depth) + " is out of range");
   const uint64_t count = depth - 1;
@@ -746,11 +736,11 @@ SymDag parseCompactBuffer(std::span<const uint8_t> bytes, const std::string& nam
   std::vector<std::span<const uint8_t>> levels;
   std::vector<uint64_t> nodes;
   for (uint64_t l = 0; l < count; ++l) {
-    const uint64_t length = getLittle(&bytes[8 + 16 * l], 8);
+    const uint64_t length = loadLittle(&bytes[8 + 16 * l], 8);
     if (length > bytes.size() - at)
       fail(name, int(l), int(count), "runs past the end of the buffer");
     levels.push_back(bytes.subspan(at, length));
-    nodes.push_back(getLittle(&bytes[16 + 16 * l], 8));
+    nodes.push_back(loadLittle(&bytes[16 + 16 * l], 8));
     at += length;
   }
   if (at != bytes.size())

@@ -19,6 +19,8 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "core/little_endian.h"
+#include "service/failure.h"
 
 namespace svodag::service {
 
@@ -86,9 +88,6 @@ bool isMeshName(std::string name) {
   return false;
 }
 
-// A file system that is full answers 507 (Insufficient Storage), anything else 500.
-int storageStatus(int err) { return isDiskFull(err) ? 507 : 500; }
-
 // libarchive converts UTF-8 names (a zip's flag 11, a pax path) to the
 // thread's locale; the server's is "C", where every non-ASCII name failed
 // to convert and the archive was refused as malformed.
@@ -110,12 +109,6 @@ class Utf8NamesHere {
   locale_t previous_ = LC_GLOBAL_LOCALE;
 };
 
-uint64_t littleAt(const unsigned char* p, int bytes) {
-  uint64_t value = 0;
-  for (int i = bytes - 1; i >= 0; --i) value = value << 8 | p[i];
-  return value;
-}
-
 // The bytes of a zip's central directory as libarchive walks them: from the
 // end-of-directory record (the last one in the file's last 64 KiB + 22 bytes
 // whose directory fits before it, as libarchive finds it) back by its size,
@@ -136,11 +129,11 @@ uint64_t zipDirectoryBytes(int fd) {
     unsigned char locator[20], record[56];
     if (eocd >= 20 && ::pread(fd, locator, 20, off_t(eocd - 20)) == 20 &&
         std::memcmp(locator, "PK\6\7", 4) == 0 &&
-        ::pread(fd, record, 56, off_t(littleAt(locator + 8, 8))) == 56 &&
+        ::pread(fd, record, 56, off_t(loadLittle(locator + 8, 8))) == 56 &&
         std::memcmp(record, "PK\6\6", 4) == 0)
-      return littleAt(record + 40, 8);
-    const uint64_t bytes = littleAt(p + 12, 4);
-    if (bytes + littleAt(p + 16, 4) > eocd) continue;  // libarchive's own sanity check
+      return loadLittle(record + 40, 8);
+    const uint64_t bytes = loadLittle(p + 12, 4);
+    if (bytes + loadLittle(p + 16, 4) > eocd) continue;  // libarchive's own sanity check
     return bytes;
   }
   return 0;

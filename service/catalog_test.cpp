@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <filesystem>
 #include <fstream>
 #include <span>
@@ -153,6 +154,14 @@ TEST(ServiceFailures, EachKindHasOneStatus) {
   EXPECT_EQ(httpStatus(FailureKind::BadName), 400u);
   EXPECT_EQ(httpStatus(FailureKind::InvalidFile), 500u);
   EXPECT_EQ(httpStatus(FailureKind::Unavailable), 500u);
+}
+
+TEST(ServiceFailures, OnlyAFullDiskIsInsufficientStorage) {
+  EXPECT_EQ(storageStatus(ENOSPC), 507u);  // out of blocks or of inodes
+  EXPECT_EQ(storageStatus(EDQUOT), 507u);
+  EXPECT_EQ(storageStatus(EIO), 500u);
+  EXPECT_EQ(storageStatus(EACCES), 500u);
+  EXPECT_EQ(storageStatus(0), 500u);  // no errno: not the disk's
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
 #include "service/failure.h"
 
+#include "core/error.h"
+
 namespace svodag::service {
 
 unsigned httpStatus(FailureKind kind) {
@@ -15,5 +17,7 @@ unsigned httpStatus(FailureKind kind) {
   }
   return 500;
 }
+
+unsigned storageStatus(int err) { return isDiskFull(err) ? 507 : 500; }
 
 }  // namespace svodag::service

@@ -22,4 +22,9 @@ struct Failure {
 // The HTTP status code of each kind: the only place that decides it.
 unsigned httpStatus(FailureKind kind);
 
+// The status of a failed system call, by its errno: 507 (Insufficient
+// Storage) for a full disk or one out of inodes or quota (isDiskFull), 500
+// for anything else. The only place that decides it.
+unsigned storageStatus(int err);
+
 }  // namespace svodag::service

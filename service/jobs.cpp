@@ -7,7 +7,6 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/file.h>
-#include <sys/prctl.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <sys/wait.h>
@@ -687,42 +686,11 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
     args.insert(args.end(), {"--max-voxels", std::to_string(config_.maxVoxelsPerBuild)});
   if (config_.maxDiskPerBuild > 0)
     args.insert(args.end(), {"--max-disk", std::to_string(config_.maxDiskPerBuild)});
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throwIoError("the build", "cannot make a pipe", errno);
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    const int err = errno;
-    ::close(pipeFds[0]);
-    ::close(pipeFds[1]);
-    throwIoError("the build", "cannot start its process", err);
-  }
-  if (pid == 0) {
-    // The child dies with the server, so a restarted server can take its
-    // work directory over.
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    if (::getppid() != parent) ::_exit(127);
-    // A process group of its own: Ctrl-C at the server's terminal, or a
-    // service manager signalling the server's group, must not kill the
-    // build (the server stops it, and it resumes at the next start).
-    ::setpgid(0, 0);
-    // The server blocks SIGTERM (it waits for it) and ignores SIGPIPE; both
-    // would pass through exec to the build, which must die on SIGTERM.
-    sigset_t none;
-    sigemptyset(&none);
-    ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    ::signal(SIGPIPE, SIG_DFL);
-    ::dup2(pipeFds[1], 2);
-    const int devNull = ::open("/dev/null", O_RDWR);
-    ::dup2(devNull, 0);
-    ::dup2(devNull, 1);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  ::close(pipeFds[1]);
+  // A process group of its own: Ctrl-C at the server's terminal, or a
+  // service manager signalling the server's group, must not kill the build
+  // (the server stops it, and it resumes at the next start).
+  const Child child = startChild(args, "the build", ChildPipe::Stderr, [] { ::setpgid(0, 0); });
+  const pid_t pid = child.pid;
   {
     std::lock_guard lock(mutex_);
     live_[id].pid = pid;
@@ -736,7 +704,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
   std::string buffer, lastError, lastLine;
   // Past the time limit the build is killed; its pipe then ends.
   const bool timedOut = readChildOutput(
-      pipeFds[0], pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
+      child.output, pid, config_.timeLimitSeconds, [&](const char* data, size_t size) {
         buffer.append(data, size);
         if (buffer.size() > (1u << 20) && buffer.find('\n') == std::string::npos)
           buffer.erase(0, buffer.size() - 4096);  // no newline: keep the tail
@@ -761,7 +729,7 @@ void JobRunner::exec(const std::string& id, const JobStatus& job, std::string& e
                          : std::nullopt;
         }
       });
-  ::close(pipeFds[0]);
+  ::close(child.output);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }

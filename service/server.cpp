@@ -8,7 +8,6 @@
 #include <poll.h>
 #include <signal.h>
 #include <strings.h>
-#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -53,8 +52,7 @@ using Json = nlohmann::json;
 // by its errno, the jobs database's too), 500 for anything else.
 unsigned statusOf(const std::exception& e) {
   const auto* error = dynamic_cast<const Error*>(&e);
-  return error && error->diskFull() ? MHD_HTTP_INSUFFICIENT_STORAGE
-                                    : MHD_HTTP_INTERNAL_SERVER_ERROR;
+  return storageStatus(error ? error->systemError() : 0);
 }
 
 // Unix seconds as UTC text in a strftime format.
@@ -173,50 +171,25 @@ RenderOutcome renderInChild(const ServerConfig& config, const DagInfo& dag, int 
                                    number(elevation),
                                    "-o",
                                    output};
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
   const rlim_t addressSpace = rlim_t(dag.bytes + config.previewMemoryBytes);
   const int dagFd = dag.file->fd;
-  int pipeFds[2];
-  if (::pipe2(pipeFds, O_CLOEXEC) != 0) throwIoError("the renderer", "cannot make a pipe", errno);
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    const int err = errno;
-    ::close(pipeFds[0]);
-    ::close(pipeFds[1]);
-    throwIoError("the renderer", "cannot start its process", err);
-  }
-  if (pid == 0) {
-    // Only async-signal-safe calls until exec: the server has threads.
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // dies with the server
-    if (::getppid() != parent) ::_exit(127);
-    sigset_t none;
-    sigemptyset(&none);
-    ::sigprocmask(SIG_SETMASK, &none, nullptr);  // the server blocks SIGTERM and ignores SIGPIPE
-    ::signal(SIGPIPE, SIG_DFL);
-    ::dup2(pipeFds[1], 1);
-    ::dup2(pipeFds[1], 2);
-    const int devNull = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
-    ::dup2(devNull, 0);
-    if (dagFd == 3)
-      ::fcntl(3, F_SETFD, 0);  // dup2 onto itself would keep close-on-exec
-    else
-      ::dup2(dagFd, 3);
-    const rlimit limit{addressSpace, addressSpace};
-    ::setrlimit(RLIMIT_AS, &limit);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  ::close(pipeFds[1]);
+  const Child child =
+      startChild(args, "the renderer", ChildPipe::StdoutAndStderr, [dagFd, addressSpace] {
+        if (dagFd == 3)
+          ::fcntl(3, F_SETFD, 0);  // dup2 onto itself would keep close-on-exec
+        else
+          ::dup2(dagFd, 3);
+        const rlimit limit{addressSpace, addressSpace};
+        ::setrlimit(RLIMIT_AS, &limit);
+      });
+  const pid_t pid = child.pid;
   // The child's stdout and stderr: its counts, or its error, in a few lines.
   std::string text;
-  const bool timedOut = readChildOutput(pipeFds[0], pid, config.previewTimeLimitSeconds,
+  const bool timedOut = readChildOutput(child.output, pid, config.previewTimeLimitSeconds,
                                         [&](const char* data, size_t size) {
                                           if (text.size() < 65536) text.append(data, size);
                                         });
-  ::close(pipeFds[0]);
+  ::close(child.output);
   int status = 0;
   while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
@@ -799,26 +772,26 @@ struct Server::State {
   }
 
   MHD_Result startBuild(MHD_Connection* c, Request& req) {
-    // An upload's removal on the way to an answer: one that fails must not
-    // replace the answer (the upload goes when its request ends, or at the next start).
-    std::error_code ignored;
-    if (req.tooLarge) {
-      if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath, ignored);
+    // The upload's file, and its folder unless a job keeps it, go before any
+    // answer is sent (an exception on the way, too: a folder was left behind
+    // by a 500), the one place that removes them; a removal that fails does
+    // not replace the answer (`done` and the next start try again).
+    struct UploadUnlessKept {
+      Request& req;
+      std::string folder;
+      bool kept = false;
+      ~UploadUnlessKept() {
+        std::error_code e;
+        if (!req.uploadPath.empty()) std::filesystem::remove(req.uploadPath, e);
+        req.uploadPath.clear();
+        if (!kept && !folder.empty()) std::filesystem::remove_all(folder, e);
+      }
+    } uploadFolder{req, {}};
+    if (req.tooLarge)
       return sendError(c, req, MHD_HTTP_CONTENT_TOO_LARGE,
                        "the body is larger than " +
                            std::to_string(req.upload ? config.maxUploadBytes : 65536) + " bytes");
-    }
     BuildRequest build;
-    // An upload's folder goes with any answer but the job's (an exception
-    // on the way, too: it was left behind by a 500).
-    struct FolderUnlessKept {
-      std::string path;
-      bool kept = false;
-      ~FolderUnlessKept() {
-        std::error_code e;
-        if (!kept && !path.empty()) std::filesystem::remove_all(path, e);
-      }
-    } uploadFolder;
     if (!req.upload) {
       const Json j = Json::parse(req.body, nullptr, false);
       if (j.is_discarded() || !j.is_object())
@@ -848,12 +821,12 @@ struct Server::State {
                          "cannot take the build: " + *shortBy);
     } else {
       if (req.writeFailed) {
-        std::filesystem::remove(req.uploadPath, ignored);
+        if (req.diskShort.empty() && req.writeError)
+          return cannotStoreUpload(c, req, req.writeError);
         return sendError(
             c, req, MHD_HTTP_INSUFFICIENT_STORAGE,
-            "cannot store the upload: " + (!req.diskShort.empty() ? req.diskShort
-                                           : req.writeError       ? std::strerror(req.writeError)
-                                                                  : std::string("a short write")));
+            "cannot store the upload: " +
+                (!req.diskShort.empty() ? req.diskShort : std::string("a short write")));
       }
       Json j = Json::object();
       std::string bad;
@@ -885,33 +858,29 @@ struct Server::State {
             return MHD_YES;
           },
           &collect);
-      auto fail = [&](unsigned status, const std::string& message) {
-        std::filesystem::remove(req.uploadPath, ignored);
-        return sendError(c, req, status, message);
-      };
-      if (!bad.empty()) return fail(MHD_HTTP_BAD_REQUEST, bad);
+      if (!bad.empty()) return sendError(c, req, MHD_HTTP_BAD_REQUEST, bad);
       if (j.contains("input"))
-        return fail(MHD_HTTP_BAD_REQUEST, "input is for builds from --inputs (a JSON body)");
-      if (auto problem = readParameters(j, build)) return fail(MHD_HTTP_BAD_REQUEST, *problem);
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         "input is for builds from --inputs (a JSON body)");
+      if (auto problem = readParameters(j, build))
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST, *problem);
       const std::string format = j.contains("format") ? j["format"].get<std::string>() : "";
       const bool archive = format == "zip" || format == "tar";
       if (format != "ply" && format != "obj" && format != "stl" && format != "off" &&
           format != "drc" && format != "glb" && !archive)
-        return fail(MHD_HTTP_BAD_REQUEST,
-                    "format must be ply, obj, stl, off, drc or glb (the upload's mesh format), "
-                    "or zip or tar (an archive of a mesh and the files it names)");
+        return sendError(
+            c, req, MHD_HTTP_BAD_REQUEST,
+            "format must be ply, obj, stl, off, drc or glb (the upload's mesh format), "
+            "or zip or tar (an archive of a mesh and the files it names)");
       if (j.contains("mesh") && !archive)
-        return fail(MHD_HTTP_BAD_REQUEST, "mesh is for archive uploads (format zip or tar)");
-      if (req.received == 0) return fail(MHD_HTTP_BAD_REQUEST, "the upload is empty");
+        return sendError(c, req, MHD_HTTP_BAD_REQUEST,
+                         "mesh is for archive uploads (format zip or tar)");
+      if (req.received == 0) return sendError(c, req, MHD_HTTP_BAD_REQUEST, "the upload is empty");
       // The upload's own folder: its mesh and the side files an archive brings,
       // all the build may read (--side-files-under), removed with the job.
       const std::string folder = req.uploadPath + ".d";
-      if (::mkdir(folder.c_str(), 0700) != 0) {
-        const int err = errno;
-        std::filesystem::remove(req.uploadPath, ignored);
-        return cannotStoreUpload(c, req, err);
-      }
-      uploadFolder.path = folder;             // from here on, gone with any answer but the job's
+      if (::mkdir(folder.c_str(), 0700) != 0) return cannotStoreUpload(c, req, errno);
+      uploadFolder.folder = folder;           // from here on, gone with any answer but the job's
       std::string mesh = "upload." + format;  // the build reads the format from the extension
       if (archive) {
         try {
@@ -921,16 +890,16 @@ struct Server::State {
               j.contains("mesh") ? std::optional<std::string>(j["mesh"].get<std::string>())
                                  : std::nullopt);
         } catch (const ArchiveRefusal& refusal) {
-          return fail(unsigned(refusal.status), refusal.message);
+          return sendError(c, req, unsigned(refusal.status), refusal.message);
         }
-        std::filesystem::remove(req.uploadPath, ignored);
+        std::error_code e;
+        std::filesystem::remove(req.uploadPath, e);  // unpacked: the archive's bytes go now
+        req.uploadPath.clear();
       } else {
-        std::error_code moved;
-        std::filesystem::rename(req.uploadPath, folder + "/" + mesh, moved);
-        if (moved)
-          return fail(MHD_HTTP_INSUFFICIENT_STORAGE, "cannot store the upload: " + moved.message());
+        if (::rename(req.uploadPath.c_str(), (folder + "/" + mesh).c_str()) != 0)
+          return cannotStoreUpload(c, req, errno);
+        req.uploadPath.clear();  // moved into the folder
       }
-      req.uploadPath.clear();
       build.inputPath = folder + "/" + mesh;
       build.inputName = mesh;
       build.uploaded = true;
@@ -972,9 +941,8 @@ struct Server::State {
   // An upload's file or folder that cannot be made: its errno says why, and
   // a full disk (or one out of inodes: ENOSPC) is 507. It was 507 with no reason.
   MHD_Result cannotStoreUpload(MHD_Connection* c, Request& req, int err) {
-    return sendError(
-        c, req, isDiskFull(err) ? MHD_HTTP_INSUFFICIENT_STORAGE : MHD_HTTP_INTERNAL_SERVER_ERROR,
-        std::string("cannot store the upload: ") + std::strerror(err));
+    return sendError(c, req, storageStatus(err),
+                     std::string("cannot store the upload: ") + std::strerror(err));
   }
 
   MHD_Result queueFull(MHD_Connection* c, Request& req) {

@@ -2,6 +2,7 @@
 add_executable(svodag_tests
   ${PROJECT_SOURCE_DIR}/core/dag_test.cpp
   ${PROJECT_SOURCE_DIR}/core/cpu_features_test.cpp
+  ${PROJECT_SOURCE_DIR}/core/little_endian_test.cpp
   ${PROJECT_SOURCE_DIR}/core/morton_test.cpp
   ${PROJECT_SOURCE_DIR}/core/parallel_test.cpp
   ${PROJECT_SOURCE_DIR}/core/symmetry_test.cpp

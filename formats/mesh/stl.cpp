@@ -9,6 +9,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/little_endian.h"
 #include "formats/mesh/mapped_file.h"
 #include "formats/mesh/readers.h"
 #include "formats/mesh/text_scan.h"
@@ -20,11 +21,7 @@ namespace {
 constexpr uint64_t kHeaderBytes = 84;  // 80 free bytes and the triangle count
 constexpr uint64_t kRecordBytes = 50;  // normal, three corners, attribute word
 
-uint32_t loadLittleUint32(const char* p) {
-  unsigned char b[4];
-  std::memcpy(b, p, 4);
-  return uint32_t{b[0]} | uint32_t{b[1]} << 8 | uint32_t{b[2]} << 16 | uint32_t{b[3]} << 24;
-}
+uint32_t loadLittleUint32(const char* p) { return uint32_t(loadLittle(p, 4)); }
 
 float loadLittleFloat(const char* p) { return std::bit_cast<float>(loadLittleUint32(p)); }
 
