@@ -26,10 +26,22 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
                                       SvodagTextureImage* image, char* error,
                                       size_t errorSize) try {
   *image = {};
-  auto in = OIIO::ImageInput::open(path);
+  // The texels as the file stores them: OpenImageIO multiplies a PNG's or a TGA's colour by its
+  // alpha by default, and alpha is no part of a texture's colour (a transparent red was black).
+  OIIO::ImageSpec config;
+  config.attribute("oiio:UnassociatedAlpha", 1);
+  auto in = OIIO::ImageInput::open(path, &config);
   if (!in) return fail(error, errorSize, OIIO::geterror());
   const OIIO::ImageSpec& spec = in->spec();
   const int channels = spec.nchannels;
+  // A volume (a DDS volume texture, an OpenVDB grid) has `depth` slices that read_image writes
+  // whole, past the one slice's texels allocated here (a heap overflow); a deep image has no
+  // one value a texel.
+  if (spec.depth != 1 || spec.deep)
+    return fail(error, errorSize,
+                std::string(spec.deep ? "a deep image" : "a volume") + " of " +
+                    std::to_string(spec.width) + " x " + std::to_string(spec.height) + " x " +
+                    std::to_string(spec.depth) + " texels is not a texture this reader takes");
   // A picture a mesh can use: at most 65536 texels a side and 2^30 in all.
   if (!svodag::isTextureSize(spec.width, spec.height) || channels <= 0)
     return fail(error, errorSize,
@@ -58,6 +70,12 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
   // more than the texture is charged (a 2048 x 2048 TIFF of 64 channels: 1 GB).
   const int used = channels >= 3 ? 3 : 1;
   if (!in->read_image(0, 0, 0, used, OIIO::TypeDesc::FLOAT, rgb, 3 * sizeof(float))) {
+    std::free(rgb);
+    return fail(error, errorSize, in->geterror());
+  }
+  // A decoder that met a fault it could fill in (a JPEG cut short: its missing rows grey) says so
+  // as an error yet reads the image: the texels would be silently wrong.
+  if (in->has_error()) {
     std::free(rgb);
     return fail(error, errorSize, in->geterror());
   }

@@ -168,8 +168,14 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                   ref.place + ": texture " + ref.path + ": " + error +
                       (used ? ", after " + mib(used) + " of textures before it" : "") +
                       ", more than " + (budget.words.empty() ? mib(budget.bytes) : budget.words));
-    if (failed != 0)
-      throw Error(ErrorKind::Input, ref.place + ": texture " + ref.path + ": " + error);
+    if (failed != 0) {
+      // OpenImageIO's messages may name the file it was given: the descriptor's /proc path.
+      std::string reason = error;
+      for (size_t at = reason.find(opened); at != std::string::npos;
+           at = reason.find(opened, at + ref.path.size()))
+        reason.replace(at, opened.size(), ref.path);
+      throw Error(ErrorKind::Input, ref.place + ": texture " + ref.path + ": " + reason);
+    }
     std::vector<float> rgb(image.rgb, image.rgb + size_t(image.width) * size_t(image.height) * 3);
     reader.free(&image);
     if (image.encodedSrgb)

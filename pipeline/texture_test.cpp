@@ -6,6 +6,7 @@
 #include <OpenImageIO/imageio.h>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -109,6 +110,63 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
   EXPECT_EQ(refusal({a, b}, 2 * one - 1),
             "m.mtl:5" + words + ", after 0 MiB of textures before it, more than the share");
   std::filesystem::remove_all(dir);
+}
+
+// A DDS volume texture of 4 x 4 x 64 texels (a 3D image): OpenImageIO reads all 64 slices,
+// which were written past the one slice's texels allocated (a heap overflow, a crash).
+TEST(TextureAttack, AVolumeIsRefusedNotReadPastItsTexels) {
+  const testing::ScratchDir dir("svodag-texvol");
+  const std::string dds = dir.file("t.dds");
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  const uint32_t width = 4, height = 4, depth = 64;
+  u32(bytes, 124);                                  // header size
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | 0x800000);  // caps, height, width, pixel format, depth
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, depth), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
+  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200000), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height * depth; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  std::ofstream(dds, std::ios::binary) << bytes;
+  EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
+                                 ": a volume of 4 x 4 x 64 texels is not a texture this reader "
+                                 "takes");
+}
+
+// Alpha is no part of a texture's colour: OpenImageIO multiplied a PNG's colour by its alpha
+// (a transparent red texel was black, a half transparent one half as bright).
+TEST(TextureAttack, AlphaDoesNotDarkenTheColour) {
+  const testing::ScratchDir dir("svodag-texalpha");
+  const std::string png = dir.file("t.png");
+  const uint8_t texels[2 * 1 * 4] = {255, 0, 0, 0, 0, 255, 0, 128};  // red, alpha 0; green, 1/2
+  OIIO::ImageSpec spec(2, 1, 4, OIIO::TypeDesc::UINT8);
+  spec.attribute("oiio:UnassociatedAlpha", 1);  // the values as given, as exporters write them
+  auto out = OIIO::ImageOutput::create(png);
+  ASSERT_TRUE(out && out->open(png, spec) && out->write_image(OIIO::TypeDesc::UINT8, texels) &&
+              out->close());
+  const std::vector<Texture> t = readTextures({TextureRef{png, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+  ASSERT_EQ(t.size(), 1u);
+  EXPECT_EQ(t[0].sample(0.25, 0.5, 0), (LinearRgb{1, 0, 0}));
+  EXPECT_EQ(t[0].sample(0.75, 0.5, 0), (LinearRgb{0, 1, 0}));
+}
+
+// A JPEG cut short decodes, its missing rows filled in grey by libjpeg, which OpenImageIO
+// reports as an error of a read that succeeded: the texture was silently wrong.
+TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
+  const testing::ScratchDir dir("svodag-texcut");
+  const std::string jpg = dir.file("t.jpg");
+  std::vector<uint8_t> texels(64 * 64 * 3);
+  for (size_t i = 0; i < texels.size(); ++i) texels[i] = uint8_t(i * 7919 % 251);  // no run
+  auto out = OIIO::ImageOutput::create(jpg);
+  ASSERT_TRUE(out && out->open(jpg, OIIO::ImageSpec(64, 64, 3, OIIO::TypeDesc::UINT8)) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_EQ(readTextures({TextureRef{jpg, "m.mtl:4"}}, SVODAG_TEXTURE_READER).size(), 1u);
+  std::filesystem::resize_file(jpg, std::filesystem::file_size(jpg) / 2);
+  EXPECT_EQ(inputError(jpg), "m.mtl:4: texture " + jpg +
+                                 ": JPEG error: Premature end of JPEG file (\"" + jpg + "\")");
 }
 
 }  // namespace svodag
