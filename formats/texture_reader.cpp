@@ -56,11 +56,7 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
                     ") are not a grey and its alpha: which colour they are is not known");
   const size_t texels = size_t(spec.width) * size_t(spec.height);
   if (svodag::textureBytes(spec.width, spec.height) > maxBytes) {
-    fail(error, errorSize,
-         "an image of " + std::to_string(spec.width) + " x " + std::to_string(spec.height) +
-             " texels takes " +
-             std::to_string((svodag::textureBytes(spec.width, spec.height) + (1u << 19)) >> 20) +
-             " MiB with its pyramid");
+    fail(error, errorSize, svodag::textureSizeWords(spec.width, spec.height));
     return 2;
   }
   float* rgb = static_cast<float*>(std::malloc(texels * 3 * sizeof(float)));

@@ -42,6 +42,12 @@ MachineMemory machineMemory() {
   return m;
 }
 
+TextureBudget textureBudgetOf(const MemoryPlan& plan) {
+  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
+  return {plan.textures, "their " + mib(plan.textures) + " of the " + mib(plan.total) +
+                             " --memory: give more --memory, or --no-colour"};
+}
+
 uint64_t defaultMemoryBudget() {
   return std::max<uint64_t>(machineMemory().bytes / 2, kMinimumMemoryBudget);
 }

@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <string>
 
+#include "formats/mesh/surface_colour.h"
+
 namespace svodag {
 
 struct MemoryPlan {
@@ -47,6 +49,10 @@ struct MemoryPlan {
     return tiles / uint64_t(tilesAtOnce > 0 ? tilesAtOnce : 1);
   }
 };
+
+// The textures' share of a plan, with the words of a refusal: "their 16 MiB of the 64 MiB
+// --memory: give more --memory, or --no-colour".
+TextureBudget textureBudgetOf(const MemoryPlan& plan);
 
 // The memory the build may use at most: the machine's, or the cgroup's
 // limit when lower; `source` says which, for messages.

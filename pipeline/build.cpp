@@ -242,6 +242,7 @@ BuildReport build(const BuildOptions& options) {
   read.vertexMemoryBudget = MemoryPlan::of(budget).vertexStore;
   read.colour = options.colour;
   read.sideFilesUnder = options.sideFilesUnder;
+  read.textureBudget = textureBudgetOf(MemoryPlan::of(budget, options.colour));
   checkColourError(options.colourMaxError);
 
   // The work directory: a rerun of the same build continues; a different

@@ -147,13 +147,10 @@ std::vector<TextureRef> readTextureList(const WorkLayout& work) {
 
 // The textures for the tiles, within their share of --memory.
 std::vector<Texture> loadTextures(const BuildContext& c) {
-  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
   return readTextures(
       readTextureList(c.work),
       c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader,
-      c.options.sideFilesUnder,
-      {c.memory.textures, "their " + mib(c.memory.textures) + " of the " + mib(c.memory.total) +
-                              " --memory: give more --memory, or --no-colour"});
+      c.options.sideFilesUnder, textureBudgetOf(c.memory));
 }
 
 }  // namespace

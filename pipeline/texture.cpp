@@ -143,7 +143,6 @@ ReaderModule loadReader(const std::string& path) {
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath, const std::string& sideFilesUnder,
                                   const TextureBudget& budget) {
-  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
   std::vector<Texture> textures;
   const bool needsReader =
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
@@ -151,6 +150,9 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
   uint64_t used = 0;  // Texture::bytes() of those read
   for (const TextureRef& ref : refs) {
     if (ref.decoded) {
+      if (textureBytes(ref.width, ref.height) > budget.bytes - std::min(used, budget.bytes))
+        throwTexturePastBudget(ref.place + ": texture " + ref.path,
+                               textureSizeWords(ref.width, ref.height), used, budget);
       textures.emplace_back(ref.width, ref.height, *ref.decoded, ref.wrapU, ref.wrapV);
       used += textures.back().bytes();
       continue;
@@ -164,10 +166,7 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
     const int failed = reader.read(opened.c_str(), left, &image, error, sizeof error);
     ::close(fd);
     if (failed == 2)
-      throw Error(ErrorKind::Usage,
-                  ref.place + ": texture " + ref.path + ": " + error +
-                      (used ? ", after " + mib(used) + " of textures before it" : "") +
-                      ", more than " + (budget.words.empty() ? mib(budget.bytes) : budget.words));
+      throwTexturePastBudget(ref.place + ": texture " + ref.path, error, used, budget);
     if (failed != 0) {
       // OpenImageIO's messages may name the file it was given: the descriptor's /proc path.
       std::string reason = error;

@@ -46,13 +46,9 @@ std::string defaultTextureReaderPath();
 // openSideFile (confined under `sideFilesUnder` unless it is empty) and read
 // through that descriptor: the scan's check of a texture does not hold for
 // the tiles, which read it later. Their Texture::bytes() stay within
-// budget.bytes: an image that would pass it is refused (Error Usage, naming
-// it, its size and budget.words, "their 16 MiB of the 64 MiB --memory ...")
-// from its header, before it is decoded.
-struct TextureBudget {
-  uint64_t bytes = UINT64_MAX;
-  std::string words;  // what the bytes are, for the refusal ("" : "N MiB")
-};
+// budget.bytes (TextureBudget, surface_colour.h): an image that would pass
+// it is refused (throwTexturePastBudget) from its header, before it is
+// decoded; one a mesh's reader decoded (glTF's) before it is copied.
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath = defaultTextureReaderPath(),
                                   const std::string& sideFilesUnder = "",

@@ -109,6 +109,15 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
   EXPECT_EQ(refusal({a}, one - 1), "m.mtl:2" + words + ", more than the share");
   EXPECT_EQ(refusal({a, b}, 2 * one - 1),
             "m.mtl:5" + words + ", after 0 MiB of textures before it, more than the share");
+  // Texels a mesh's reader decoded (glTF's) are held to the same budget: they were copied in
+  // whatever their size.
+  TextureRef decoded{"m.glb", "m.glb: texture 0 (image 0)"};
+  decoded.decoded = std::make_shared<const std::vector<float>>(64 * 32 * 3, 0.5f);
+  decoded.width = 64, decoded.height = 32;
+  EXPECT_EQ(refusal({decoded}, one - 1),
+            "m.glb: texture 0 (image 0): texture m.glb: an image of 64 x 32 texels takes 0 MiB "
+            "with its pyramid, more than the share");
+  EXPECT_EQ(readTextures({decoded}, SVODAG_TEXTURE_READER, "", {one, ""}).size(), 1u);
   std::filesystem::remove_all(dir);
 }
 

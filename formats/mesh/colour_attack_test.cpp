@@ -401,6 +401,58 @@ TEST(GltfAttack, AnImageLargerThanATextureIsRefusedBeforeItIsDecoded) {
   EXPECT_NE(e.find("70000 x 1"), std::string::npos) << e;
 }
 
+// A glTF's images are decoded by its reader (stb_image), not by the texture module: they were
+// held to no budget (a PNG of 800 KB declaring 16384 x 16384 texels took 4.2 GB under --memory
+// 64M), and each texture of one image decoded it again (200 of an 8192 x 8192 one: 20 GB).
+TEST(GltfAttack, ImagesAreHeldToTheTextureBudgetAndDecodedOncePerImage) {
+  const std::vector<uint8_t> grey(64 * 32 * 3, 128);
+  const std::string png = pngOf(64, 32, grey.data());
+  const uint64_t one = textureBytes(64, 32);
+  // Three materials, each its own texture, of one image (two samplers alike) or of two images.
+  auto model = [&](const std::string& images, const std::string& textures) {
+    std::string materials, primitives;
+    for (int i = 0; i < 3; ++i) {
+      materials += std::string(i ? "," : "") +
+                   R"({"pbrMetallicRoughness":{"baseColorTexture":{"index":)" + std::to_string(i) +
+                   "}}}";
+      primitives += std::string(i ? "," : "") +
+                    R"({"attributes":{"POSITION":0,"TEXCOORD_0":1},"material":)" +
+                    std::to_string(i) + "}";
+    }
+    return Gltf{.bytes = kTriangle + floats({0, 0, 1, 0, 0, 1}),
+                .members = R"("materials":[)" + materials + R"(],"textures":[)" + textures +
+                           R"(],"samplers":[{},{}],"images":[)" + images + "],",
+                .meshes = R"({"primitives":[)" + primitives + "]}",
+                .accessors = floatAccessor(0, "VEC3") + "," + floatAccessor(1, "VEC2"),
+                .views = bufferView(0, 36) + "," + bufferView(36, 24)}
+        .json();
+  };
+  const std::string image = R"({"uri":")" + dataUri(png) + R"("})";
+  const std::string oneImage =
+      writeFile("one-image.gltf", model(image, R"({"source":0},{"source":0,"sampler":0},)"
+                                               R"({"source":0,"sampler":1})"));
+  const std::string twoImages = writeFile(
+      "two-images.gltf", model(image + "," + image, R"({"source":0},{"source":1},{"source":0})"));
+  ReadOptions options = withColour();
+  options.textureBudget = {one, ""};
+  auto stream = openTriangleStream(oneImage, options);
+  std::vector<Triangle> part;
+  while (stream->next(part, 8) > 0) {
+  }
+  ASSERT_EQ(stream->textures().size(), 1u);  // one image, one wrap mode: one texture
+  EXPECT_EQ(stream->textures()[0].width, 64);
+  const std::string size = ": an image of 64 x 32 texels takes 0 MiB with its pyramid";
+  options.textureBudget = {one - 1, "the share"};
+  EXPECT_EQ(streamError(oneImage, options),
+            oneImage + ": texture 0 (image 0)" + size + ", more than the share");
+  options.textureBudget = {2 * one - 1, "the share"};
+  EXPECT_EQ(streamError(twoImages, options), twoImages + ": texture 1 (image 1)" + size +
+                                                 ", after 0 MiB of textures before it, more "
+                                                 "than the share");
+  options.textureBudget = {2 * one, "the share"};
+  EXPECT_EQ(streamError(twoImages, options), "");
+}
+
 TEST(GltfAttack, ATextureTransformMovesTheTextureCoordinates) {
   // KHR_texture_transform (Khronos' TextureTransformTest, SheenCloth): ignored, every colour
   // would be wrong. Offset (0.5, 0), rotation pi/2, scale (2, 1), on TEXCOORD_1 by the extension.

@@ -27,6 +27,7 @@
 #include <map>
 #include <set>
 #include <span>
+#include <tuple>
 
 #include <draco/compression/decode.h>
 #include <draco/mesh/mesh.h>
@@ -466,7 +467,8 @@ class GltfTriangleStream final : public TriangleStream {
         colour_(options.colour),
         skipBad_(options.skipBad),
         under_(options.sideFilesUnder),
-        budget_(std::max<uint64_t>(options.vertexMemoryBudget, kMinJsonBudget)) {
+        budget_(std::max<uint64_t>(options.vertexMemoryBudget, kMinJsonBudget)),
+        textureBudget_(options.textureBudget) {
     load(source);
   }
 
@@ -1138,13 +1140,25 @@ class GltfTriangleStream final : public TriangleStream {
         path() + ": texture " + std::to_string(index) + " (image " + std::to_string(t.source) + ")";
     if (t.source < 0 || size_t(t.source) >= gltf_.model.images.size())
       throwInputError(at + ": no such image");
-    const tinygltf::Image image = decodeImage(t.source, at);
-    TextureRef ref;
-    ref.path = image.uri.empty() ? path() : image.uri;
-    ref.place = at;
+    WrapMode wrapU = WrapMode::Repeat, wrapV = WrapMode::Repeat;
     if (t.sampler >= 0 && size_t(t.sampler) < gltf_.model.samplers.size())
-      ref.wrapU = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapS),
-      ref.wrapV = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapT);
+      wrapU = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapS),
+      wrapV = wrapOf(gltf_.model.samplers[size_t(t.sampler)].wrapT);
+    // One texture per image and wrap mode, as an MTL's: the textures of one image (a thousand
+    // materials' each) were each decoded and held, a thousand times its texels.
+    const auto same = textureOfImage_.find({t.source, wrapU, wrapV});
+    if (same != textureOfImage_.end()) return textureIndex_[index] = same->second;
+    TextureRef ref;
+    ref.place = at;
+    ref.wrapU = wrapU, ref.wrapV = wrapV;
+    if (const auto decoded = texelsOfImage_.find(t.source); decoded != texelsOfImage_.end()) {
+      const TextureRef& first = textures_[size_t(decoded->second)];
+      ref.path = first.path, ref.decoded = first.decoded;
+      ref.width = first.width, ref.height = first.height;
+      return addTexture(std::move(ref), index, t.source);
+    }
+    const tinygltf::Image image = decodeImage(t.source, at);
+    ref.path = image.uri.empty() ? path() : image.uri;
     auto rgb = std::make_shared<std::vector<float>>(size_t(image.width) * size_t(image.height) * 3);
     const size_t texels = size_t(image.width) * size_t(image.height);
     for (size_t i = 0; i < texels; ++i)
@@ -1158,8 +1172,15 @@ class GltfTriangleStream final : public TriangleStream {
       }
     ref.decoded = rgb;
     ref.width = image.width, ref.height = image.height;
+    texelsOfImage_[t.source] = int32_t(textures_.size());
+    return addTexture(std::move(ref), index, t.source);
+  }
+
+  int32_t addTexture(TextureRef ref, int index, int source) {
+    const int32_t slot = int32_t(textures_.size());
+    textureOfImage_[{source, ref.wrapU, ref.wrapV}] = slot;
     textures_.push_back(std::move(ref));
-    return textureIndex_[index] = int32_t(textures_.size() - 1);
+    return textureIndex_[index] = slot;
   }
 
   void emit(const Draw& draw, uint64_t t, std::vector<Triangle>& out) {
@@ -1269,15 +1290,22 @@ class GltfTriangleStream final : public TriangleStream {
                       " bytes (stb_image reads at most 2 GiB)");
     const int size = int(bytes.size());
     int w = 0, h = 0, channels = 0;
-    if (stbi_info_from_memory(bytes.data(), size, &w, &h, &channels) && !isTextureSize(w, h))
-      throwInputError(at + ": an image of " + std::to_string(w) + " x " + std::to_string(h) +
-                      " texels is larger than a texture may be (" +
-                      std::to_string(kMaxTextureSide) + " a side, " +
-                      std::to_string(kMaxTextureTexels) + " in all)");
+    if (stbi_info_from_memory(bytes.data(), size, &w, &h, &channels)) {
+      if (!isTextureSize(w, h))
+        throwInputError(at + ": an image of " + std::to_string(w) + " x " + std::to_string(h) +
+                        " texels is larger than a texture may be (" +
+                        std::to_string(kMaxTextureSide) + " a side, " +
+                        std::to_string(kMaxTextureTexels) + " in all)");
+      // The textures' share of --memory, as an MTL's images are held to it: a PNG of 800 KB
+      // declaring 16384 x 16384 texels was decoded whole (4.2 GB) under --memory 64M.
+      if (textureBytes(w, h) > textureBudget_.bytes - std::min(decodedBytes_, textureBudget_.bytes))
+        throwTexturePastBudget(at, textureSizeWords(w, h), decodedBytes_, textureBudget_);
+    }
     std::string err, warn;
     const bool ok = size > 0 && tinygltf::LoadImageData(&image, index, &err, &warn, 0, 0,
                                                         bytes.data(), size, nullptr);
     mapping.throwIfChanged();
+    if (ok) decodedBytes_ += textureBytes(image.width, image.height);
     if (!ok || image.width <= 0 || image.height <= 0 || image.component < 3 ||
         (image.bits != 8 && image.bits != 16) ||
         image.image.size() != size_t(image.width) * size_t(image.height) * size_t(image.component) *
@@ -1311,7 +1339,11 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<std::string> warnings_;
   std::vector<SurfaceColour> colours_;
   std::vector<TextureRef> textures_;
-  std::map<int, int32_t> textureIndex_;
+  std::map<int, int32_t> textureIndex_;  // glTF texture -> textures_
+  std::map<std::tuple<int, WrapMode, WrapMode>, int32_t> textureOfImage_;  // image, wraps -> slot
+  std::map<int, int32_t> texelsOfImage_;  // image -> the first slot holding its texels
+  TextureBudget textureBudget_;           // ReadOptions::textureBudget
+  uint64_t decodedBytes_ = 0;             // textureBytes() of the images decoded
 };
 
 }  // namespace

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
+
 namespace svodag {
 
 float srgbToLinear(float encoded) {
@@ -26,6 +28,15 @@ float srgb8ToLinear(uint8_t code) {
     return t;
   }();
   return table[code];
+}
+
+void throwTexturePastBudget(const std::string& what, const std::string& sizeWords, uint64_t used,
+                            const TextureBudget& budget) {
+  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
+  throw Error(ErrorKind::Usage,
+              what + ": " + sizeWords +
+                  (used ? ", after " + mib(used) + " of textures before it" : "") + ", more than " +
+                  (budget.words.empty() ? mib(budget.bytes) : budget.words));
 }
 
 }  // namespace svodag

@@ -47,6 +47,25 @@ inline uint64_t textureBytes(int64_t width, int64_t height) {
   }
 }
 
+// "an image of W x H texels takes N MiB with its pyramid": what a texture past its budget is,
+// told from the image's header (the texture reader module's words and the glTF reader's).
+inline std::string textureSizeWords(int64_t width, int64_t height) {
+  return "an image of " + std::to_string(width) + " x " + std::to_string(height) +
+         " texels takes " + std::to_string((textureBytes(width, height) + (1u << 19)) >> 20) +
+         " MiB with its pyramid";
+}
+
+// The bytes the textures of a build may take with their pyramids (its share of --memory), and
+// what they are for a refusal ("their 16 MiB of the 64 MiB --memory ..."; "": "N MiB").
+struct TextureBudget {
+  uint64_t bytes = UINT64_MAX;
+  std::string words;
+};
+// The Error(Usage) of a texture past what the `used` bytes of textures before it left of the
+// budget: "WHAT: SIZE_WORDS, after M MiB of textures before it, more than WORDS".
+[[noreturn]] void throwTexturePastBudget(const std::string& what, const std::string& sizeWords,
+                                         uint64_t used, const TextureBudget& budget);
+
 // How texture coordinates outside [0, 1] are taken (MTL's -clamp, glTF's samplers).
 enum class WrapMode : uint8_t { Repeat, Clamp, Mirror };
 

@@ -32,6 +32,9 @@ struct ReadOptions {
   // Where the side files a mesh names (MTL libraries, textures, glTF buffers
   // and images) must lie (side_files.h); empty: anywhere.
   std::string sideFilesUnder;
+  // What the textures a reader decodes itself (glTF's images) may take with their pyramids, in
+  // all: an image past it is refused from its header, before it is decoded.
+  TextureBudget textureBudget;
 };
 
 class TriangleStream {
