@@ -6,7 +6,8 @@
 #   bench/compact/build_time.sh [BUILD_DIR] [DEPTHS...]      (default: build 12 14)
 # MESHES="A B" replaces the meshes (default: data/bunny.ply and
 # ../shared/data/armadillo.off); ROUNDS=N builds each N times in turns and
-# keeps each encoding's least CPU time (default 1); THREADS=N passes
+# keeps each encoding's least CPU time and, apart, its least wall time
+# (default 1), then lists every round's (ROUNDS=N > 1); THREADS=N passes
 # --threads N (default: the build's own).
 # BASE=DIR adds a baseline: DIR holds another svodag and its libraries
 # (copied out of a build: libsvodag_*.so beside the binary, loaded through
@@ -44,6 +45,7 @@ fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 stages=()  # the stage-alone table's rows
+rounds_log=()  # every build: mesh depth round kind cpu wall load
 
 echo "load average at the start: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo
@@ -68,8 +70,12 @@ for mesh in "${meshes[@]}"; do
         read -r user sys elapsed kb <"$work/time"
         c=$(python3 -c "print(f'{$user + $sys:.2f}')")
         if [ -z "${cpu[$kind]:-}" ] || python3 -c "import sys; sys.exit(not $c < ${cpu[$kind]})"; then
-          cpu[$kind]=$c wall[$kind]=$elapsed rss[$kind]=$((kb / 1024))
+          cpu[$kind]=$c rss[$kind]=$((kb / 1024))
         fi
+        if [ -z "${wall[$kind]:-}" ] || python3 -c "import sys; sys.exit(not $elapsed < ${wall[$kind]})"; then
+          wall[$kind]=$elapsed
+        fi
+        rounds_log+=("$name $depth $((round + 1)) $kind $c $elapsed $(cut -d' ' -f1 /proc/loadavg)")
         bytes[$kind]=$(stat -c %s "$out")
         if [ "$kind" = compact ] && [ "${SAME_BYTES:-1}" = 1 ] && [ -e "$work/$name-$depth-base.svdag" ]; then
           cmp -s "$out" "$work/$name-$depth-base.svdag" ||
@@ -116,6 +122,24 @@ if [ ${#stages[@]} -gt 0 ]; then
   echo "| mesh | grid | stage, base | stage, this build | ÷ base |"
   echo "|---|---|---:|---:|---:|"
   printf '%s\n' "${stages[@]}"
+fi
+if [ "$rounds" -gt 1 ]; then
+  echo
+  echo "Every round, in the order run (CPU s, wall s, the 1-minute load as it ended; ÷ the same round's plain build):"
+  echo
+  echo "| mesh | grid | round | encoding | CPU s | wall s | load | CPU ÷ plain | wall ÷ plain |"
+  echo "|---|---|---:|---|---:|---:|---:|---:|---:|"
+  printf '%s\n' "${rounds_log[@]}" | python3 -c "
+import sys
+plain = {}
+for line in sys.stdin:
+    mesh, depth, rnd, kind, cpu, wall, load = line.split()
+    cpu, wall = float(cpu), float(wall)
+    if kind == 'plain': plain[(mesh, depth, rnd)] = (cpu, wall)
+    p = plain[(mesh, depth, rnd)]
+    label = 'compact (base)' if kind == 'base' else kind
+    print(f'| {mesh} | {1 << int(depth)}³ | {rnd} | {label} | {cpu:.2f} | {wall:.2f} | {load} | {cpu / p[0]:.2f} | {wall / p[1]:.2f} |')
+"
 fi
 echo
 echo "load average at the end: $(cut -d' ' -f1-3 /proc/loadavg)"
