@@ -13,6 +13,15 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 # A binary names only the shared libraries it uses: a library linked for one
 # command's sake is not loaded by the others (docs/memory.md).
 add_link_options(LINKER:--as-needed)
+# Every target built with AddressSanitizer and UndefinedBehaviorSanitizer
+# (docs/robustness.md, "Sanitizers"); off, the build is as without it.
+option(SVODAG_SANITIZE "build every target with -fsanitize=address,undefined" OFF)
+if(SVODAG_SANITIZE)
+  set(svodag_sanitize_flags -fsanitize=address,undefined -fno-omit-frame-pointer
+                            -fno-sanitize-recover=undefined)
+  add_compile_options(${svodag_sanitize_flags})
+  add_link_options(${svodag_sanitize_flags})
+endif()
 
 # Debian's OpenVDB ships its Find module outside CMake's default search path.
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
