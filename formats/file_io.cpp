@@ -3,7 +3,6 @@
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <xxhash.h>
 
 #include <signal.h>
 
@@ -12,11 +11,11 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
-#include <memory>
 #include <vector>
 
 #include "core/crash_point.h"
 #include "core/error.h"
+#include "formats/xxh3_stream.h"
 
 namespace svodag {
 
@@ -96,13 +95,10 @@ InputFile::~InputFile() {
 }
 
 uint64_t InputFile::checksum() const {
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
-                                                                        XXH3_freeState);
-  XXH3_64bits_reset(state.get());
-  readDescriptorInChunks(fd_, path_, [&](const char* data, size_t bytes) {
-    XXH3_64bits_update(state.get(), data, bytes);
-  });
-  const uint64_t sum = XXH3_64bits_digest(state.get());
+  Xxh3Stream state;
+  readDescriptorInChunks(fd_, path_,
+                         [&](const char* data, size_t bytes) { state.update(data, bytes); });
+  const uint64_t sum = state.digest();
   if (!firstChecksum_) firstChecksum_ = sum;
   return sum;
 }

@@ -22,6 +22,7 @@
 #include "formats/file_io.h"
 #include "formats/svdag_layout.h"
 #include "formats/svdag_prefix.h"
+#include "formats/xxh3_stream.h"
 
 namespace svodag {
 
@@ -465,8 +466,7 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
   std::vector<SectionEntry> table(layout.size());
   AtomicFileWriter out(path, write.flushToDisk);
   out.padTo(kTableOffset + table.size() * sizeof(SectionEntry));
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
-                                                                        XXH3_freeState);
+  Xxh3Stream state;
   uint64_t offset = out.written();
   auto begin = [&](size_t i) {
     offset = (offset + kSectionAlignment - 1) / kSectionAlignment * kSectionAlignment;
@@ -512,15 +512,15 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       // Coded in two passes over the values, written while coded.
       std::optional<InputFile> file;
       begin(i);
-      XXH3_64bits_reset(state.get());
+      state.reset();
       table[i].itemCount = write.colourLevels[level].cells;
       table[i].length =
           encodeColourLevel(colourValues(write.colourLevels[level], int(level), path, file),
                             write.colourMaxError, [&](std::span<const uint8_t> piece) {
-                              XXH3_64bits_update(state.get(), piece.data(), piece.size());
+                              state.update(piece.data(), piece.size());
                               out.write(piece.data(), piece.size());
                             });
-      table[i].checksum = XXH3_64bits_digest(state.get());
+      table[i].checksum = state.digest();
       offset += table[i].length;
       if (write.afterSection) write.afterSection();
     } else if (levels[level].file.empty()) {
@@ -539,15 +539,15 @@ uint64_t writeSvdagLevels(const std::string& path, int depth,
       begin(i);
       table[i].length = length;
       table[i].itemCount = levels[level].nodes;
-      XXH3_64bits_reset(state.get());
+      state.reset();
       const uint64_t copied =
           readFileInChunks(levels[level].file, [&](const char* data, size_t bytes) {
-            XXH3_64bits_update(state.get(), data, bytes);
+            state.update(data, bytes);
             out.write(data, bytes);
           });
       if (copied != length)
         throw Error(ErrorKind::Io, levels[level].file + ": changed while it was copied");
-      table[i].checksum = XXH3_64bits_digest(state.get());
+      table[i].checksum = state.digest();
       offset += length;
       if (write.afterSection) write.afterSection();
     }

@@ -2,15 +2,14 @@
 
 #include <fcntl.h>
 #include <unistd.h>
-#include <xxhash.h>
 
 #include <bit>
 #include <cerrno>
 #include <cstring>
-#include <memory>
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/xxh3_stream.h"
 #include "pipeline/octree_colours.h"
 
 namespace svodag {
@@ -244,21 +243,19 @@ TileColours writeTileColours(const VoxelSet& voxels, const std::vector<VoxelSums
     header.insert(header.end(), reinterpret_cast<const uint8_t*>(&cells),
                   reinterpret_cast<const uint8_t*>(&cells) + 8);
   }
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state(XXH3_createState(),
-                                                                        XXH3_freeState);
-  XXH3_64bits_reset(state.get());
+  Xxh3Stream state;
   // Unflushed, like the tile's DAG: its checksum is checked before reuse.
   AtomicFileWriter file(path, false);
   const auto put = [&](const std::vector<uint8_t>& bytes) {
     file.write(bytes.data(), bytes.size());
-    XXH3_64bits_update(state.get(), bytes.data(), bytes.size());
+    state.update(bytes.data(), bytes.size());
     out.bytes += bytes.size();
   };
   put(header);
   if (out.root.known)
     for (int l = 1; l <= tileDepth; ++l) put(coder.codes(l));
   file.commit();
-  out.checksum = XXH3_64bits_digest(state.get());
+  out.checksum = state.digest();
   return out;
 }
 

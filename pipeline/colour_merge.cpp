@@ -6,10 +6,10 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <memory>
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/xxh3_stream.h"
 
 namespace svodag {
 
@@ -22,21 +22,18 @@ constexpr uint64_t kChunk = uint64_t{3} << 18;
 class LevelWriter {
  public:
   // Unflushed: its checksum is in the journal, checked before reuse.
-  explicit LevelWriter(const std::string& path)
-      : file_(path, false), state_(XXH3_createState(), XXH3_freeState) {
-    XXH3_64bits_reset(state_.get());
-  }
+  explicit LevelWriter(const std::string& path) : file_(path, false) {}
   void write(const uint8_t* data, size_t bytes) {
     file_.write(data, bytes);
-    XXH3_64bits_update(state_.get(), data, bytes);
+    state_.update(data, bytes);
   }
   void commit() { file_.commit(); }
   uint64_t bytes() const { return file_.written(); }
-  uint64_t checksum() const { return XXH3_64bits_digest(state_.get()); }
+  uint64_t checksum() const { return state_.digest(); }
 
  private:
   AtomicFileWriter file_;
-  std::unique_ptr<XXH3_state_t, XXH_errorcode (*)(XXH3_state_t*)> state_;
+  Xxh3Stream state_;
 };
 
 }  // namespace

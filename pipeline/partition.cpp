@@ -14,6 +14,7 @@
 
 #include "core/error.h"
 #include "formats/file_io.h"
+#include "formats/xxh3_stream.h"
 
 namespace svodag {
 
@@ -218,12 +219,11 @@ void TrianglePartitioner::flush(std::vector<R>& buffer) {
     while (end < buffer.size() && buffer[end].bin == buffer[i].bin && end - i < kMaxExtentTriangles)
       ++end;
     const uint64_t offset = bins_->written();
-    XXH3_state_t* state = XXH3_createState();
-    XXH3_64bits_reset(state);
+    Xxh3Stream state;
     for (size_t j = i; j < end;) {
       out.clear();
       for (; j < end && out.size() < chunk; ++j) out.push_back(buffer[j].triangle);
-      XXH3_64bits_update(state, out.data(), out.size() * kRecordBytes);
+      state.update(out.data(), out.size() * kRecordBytes);
       bins_->write(out.data(), out.size() * kRecordBytes);
     }
     if constexpr (std::is_same_v<R, ColouredRecord>) {
@@ -231,13 +231,11 @@ void TrianglePartitioner::flush(std::vector<R>& buffer) {
       for (size_t j = i; j < end;) {
         colours.clear();
         for (; j < end && colours.size() < chunk; ++j) colours.push_back(buffer[j].colour);
-        XXH3_64bits_update(state, colours.data(), colours.size() * sizeof(BinColour));
+        state.update(colours.data(), colours.size() * sizeof(BinColour));
         bins_->write(colours.data(), colours.size() * sizeof(BinColour));
       }
     }
-    extents_.insert(extents_.end(),
-                    {buffer[i].bin, offset, uint64_t(end - i), XXH3_64bits_digest(state)});
-    XXH3_freeState(state);
+    extents_.insert(extents_.end(), {buffer[i].bin, offset, uint64_t(end - i), state.digest()});
     summary_.records += end - i;
     i = end;
   }
@@ -357,12 +355,10 @@ void TriangleBins::readColoured(
     const size_t colourBytes = binColours.size() * sizeof(BinColour);
     readExactlyAt(fd_, binsPath_, batch.data(), triangleBytes, e.offset);
     readExactlyAt(fd_, binsPath_, binColours.data(), colourBytes, e.offset + triangleBytes);
-    XXH3_state_t* state = XXH3_createState();
-    XXH3_64bits_reset(state);
-    XXH3_64bits_update(state, batch.data(), triangleBytes);
-    XXH3_64bits_update(state, binColours.data(), colourBytes);
-    const uint64_t checksum = XXH3_64bits_digest(state);
-    XXH3_freeState(state);
+    Xxh3Stream state;
+    state.update(batch.data(), triangleBytes);
+    state.update(binColours.data(), colourBytes);
+    const uint64_t checksum = state.digest();
     if (checksum != e.checksum)
       throw Error(ErrorKind::Format, binsPath_ + ": bytes " + std::to_string(e.offset) + ".." +
                                          std::to_string(e.offset + triangleBytes + colourBytes) +

@@ -18,6 +18,9 @@
 #include <random>
 #include <set>
 
+#include <signal.h>
+#include <sys/resource.h>
+
 #include "core/error.h"
 #include "pipeline/voxelize.h"
 #include "tests/support/scratch_dir.h"
@@ -444,6 +447,38 @@ TEST_F(Partition, DamagedBinsAreRefusedNamingTheFileAndThePlace) {
   expectFormatError([&] { TriangleBins{path}; }, "bin index");
   fs::resize_file(path, 20);
   expectFormatError([&] { TriangleBins{path}; }, "too short to hold a bin index");
+}
+
+// A write that fails between two pieces of an extent (here past the file
+// size limit, as `ulimit -f` sets it) is an I/O error naming the bins. The
+// extent's checksum state was freed by hand after the writes and leaked
+// here: LeakSanitizer reports it at the exit of a sanitized build
+// (docs/robustness.md, "Sanitizers"); a normal build only sees the error.
+TEST_F(Partition, AWriteThatFailsMidExtentIsAnIoErrorNamingTheBins) {
+  const TileGrid grid{6, 6};  // one tile: every triangle in one extent of many pieces
+  std::vector<Triangle> world;
+  for (const Lattice& t : randomTriangles(grid, 40000, 8)) world.push_back(toWorld(t));
+  const std::string path = dir_.file("bins");
+  rlimit before{};
+  ASSERT_EQ(::getrlimit(RLIMIT_FSIZE, &before), 0);
+  const auto oldHandler = ::signal(SIGXFSZ, SIG_IGN);  // the write fails with EFBIG instead
+  rlimit lowered = before;
+  lowered.rlim_cur = 1 << 20;  // a few of the extent's pieces of 16384 triangles
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &lowered), 0);
+  std::string message;
+  try {
+    TrianglePartitioner partitioner(grid, kTransform, BinBy::Tile, path, uint64_t(256) << 20);
+    partitioner.add(world);
+    partitioner.finish();
+  } catch (const Error& e) {
+    message = e.what();
+    EXPECT_EQ(e.kind(), ErrorKind::Io) << message;
+  }
+  ::setrlimit(RLIMIT_FSIZE, &before);
+  ::signal(SIGXFSZ, oldHandler);
+  EXPECT_NE(message.find(path), std::string::npos) << message;
+  EXPECT_NE(message.find("write failed at byte"), std::string::npos) << message;
+  EXPECT_FALSE(fs::exists(path)) << "a failed partition left its bins";
 }
 
 TEST_F(Partition, NothingAddedGivesAnEmptyIndex) {
