@@ -177,7 +177,9 @@ class CompactLevelView {
       std::memcpy(&value, base_ + at, 8);
       value >>= shift;
       // Only widths over 57 bits reach a ninth byte.
-      if (straddles_ && shift + width_[code] > 64) value |= uint64_t(base_[at + 8]) << (64 - shift);
+      // (shift 0: the eight bytes hold all 64 bits, and a shift by 64 is undefined)
+      if (straddles_ && shift != 0 && shift + width_[code] > 64)
+        value |= uint64_t(base_[at + 8]) << (64 - shift);
     } else {
       for (uint64_t i = 0; i < 9 && at + i < size_; ++i) {
         const int64_t to = int64_t(8 * i) - int64_t(shift);  // where the byte's bit 0 lands

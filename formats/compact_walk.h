@@ -35,7 +35,9 @@ void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node
     if (end - at < 2) fault(at, " is cut short");
     const uint32_t header = view.header(at);
     if (header == 0) fault(at, " is empty");
-    if (view.follows() && (header >> (std::countr_zero(header) & ~1) & 3) == 3)
+    // A header of 0 (rewritten since its validation) has no first child: a
+    // shift by its countr_zero, 32, is undefined.
+    if (view.follows() && header != 0 && (header >> (std::countr_zero(header) & ~1) & 3) == 3)
       fault(at, ": its first child follows (code 3), but follows no sibling");
     node(at);
     uint64_t bit = 8 * at + 16;  // the bit after the header
