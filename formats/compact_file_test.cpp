@@ -42,7 +42,7 @@ Dag randomDag(int depth, uint64_t seed) {
 // prefix reader's section views may assume.
 std::vector<uint64_t> alignedCopy(const std::vector<uint8_t>& file) {
   std::vector<uint64_t> aligned((file.size() + 7) / 8);
-  std::memcpy(aligned.data(), file.data(), file.size());
+  if (!file.empty()) std::memcpy(aligned.data(), file.data(), file.size());
   return aligned;
 }
 

@@ -29,7 +29,8 @@ inline std::unique_ptr<ParsedSvdag> parseAligned(const std::vector<uint8_t>& byt
                                                  bool expandCompact = true) {
   auto p = std::make_unique<ParsedSvdag>();
   p->aligned.resize((bytes.size() + 7) / 8);
-  std::memcpy(p->aligned.data(), bytes.data(), bytes.size());
+  // memcpy from an empty vector's null data() is undefined, even for 0 bytes.
+  if (!bytes.empty()) std::memcpy(p->aligned.data(), bytes.data(), bytes.size());
   p->contents = parseSvdag({reinterpret_cast<const uint8_t*>(p->aligned.data()), bytes.size()},
                            name, expandCompact);
   return p;
@@ -39,7 +40,7 @@ inline std::unique_ptr<ParsedSvdag> parseAligned(const std::vector<uint8_t>& byt
 // any error must be a Format error.
 inline std::string parseError(const std::vector<uint8_t>& bytes) {
   std::vector<uint64_t> aligned((bytes.size() + 7) / 8);
-  std::memcpy(aligned.data(), bytes.data(), bytes.size());
+  if (!bytes.empty()) std::memcpy(aligned.data(), bytes.data(), bytes.size());
   try {
     parseSvdag({reinterpret_cast<const uint8_t*>(aligned.data()), bytes.size()}, "test.svdag");
   } catch (const Error& e) {
