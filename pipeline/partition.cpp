@@ -256,7 +256,8 @@ PartitionSummary TrianglePartitioner::finish() {
   const uint64_t count = extents_.size() / 4;
   std::memcpy(index.data(), coloured_ ? kColouredIndexMagic : kIndexMagic, sizeof kIndexMagic);
   std::memcpy(index.data() + 8, &count, 8);
-  std::memcpy(index.data() + 16, extents_.data(), extents_.size() * 8);
+  // (no extents: an empty vector's data() is null, which memcpy may not take even for 0 bytes)
+  if (!extents_.empty()) std::memcpy(index.data() + 16, extents_.data(), extents_.size() * 8);
   summary_.indexChecksum = XXH3_64bits(index.data(), index.size());
   const uint64_t indexOffset = bins_->written();
   bins_->write(index.data(), index.size());
