@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/morton.h"
+#include "core/units.h"
 #include "pipeline/budget.h"
 
 namespace svodag {
@@ -43,8 +44,7 @@ MachineMemory machineMemory() {
 }
 
 TextureBudget textureBudgetOf(const MemoryPlan& plan) {
-  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
-  return {plan.textures, "their " + mib(plan.textures) + " of the " + mib(plan.total) +
+  return {plan.textures, "their " + mibText(plan.textures) + " of the " + mibText(plan.total) +
                              " --memory: give more --memory, or --no-colour"};
 }
 
@@ -54,13 +54,12 @@ uint64_t defaultMemoryBudget() {
 
 uint64_t parseMemoryBudget(const std::string& text, const std::string& what) {
   const uint64_t bytes = parseByteSize(text, what);
-  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
   if (bytes < kMinimumMemoryBudget)
-    throw Error(ErrorKind::Usage, what + " " + text + ": below the " + mib(kMinimumMemoryBudget) +
-                                      " a build needs at least");
+    throw Error(ErrorKind::Usage, what + " " + text + ": below the " +
+                                      mibText(kMinimumMemoryBudget) + " a build needs at least");
   if (const MachineMemory m = machineMemory(); bytes > m.bytes)
     throw Error(ErrorKind::Usage,
-                what + " " + text + ": more than " + m.source + ", " + mib(m.bytes));
+                what + " " + text + ": more than " + m.source + ", " + mibText(m.bytes));
   return bytes;
 }
 

@@ -15,6 +15,7 @@
 #include "core/crash_point.h"
 #include "core/error.h"
 #include "core/parallel.h"
+#include "core/units.h"
 #include "formats/file_io.h"
 #include "formats/svdag.h"
 #include "pipeline/build.h"
@@ -356,7 +357,6 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
   // merge never loads the texture reader).
   const std::vector<Texture> textures =
       c.coloured && !todo.empty() ? loadTextures(c) : std::vector<Texture>{};
-  auto mib = [](uint64_t bytes) { return std::to_string((bytes + (1u << 19)) >> 20) + " MiB"; };
   onThreads(report.tileThreads, [&](int) {
     try {
       for (size_t i; !failed && (i = next.fetch_add(1)) < todo.size();) {
@@ -375,8 +375,8 @@ std::vector<TileDagFile> tileStage(const BuildContext& c, const TriangleBins& bi
           const uint64_t edge = uint64_t{1} << c.grid.tileDepth;
           throw Error(ErrorKind::Usage,
                       c.sceneName + ": tile " + std::to_string(tile) + " (" + std::to_string(edge) +
-                          "^3 voxels) needs " + e.what() + ", more than its " + mib(tileShare) +
-                          " of the " + mib(c.memory.total) + " --memory on " +
+                          "^3 voxels) needs " + e.what() + ", more than its " + mibText(tileShare) +
+                          " of the " + mibText(c.memory.total) + " --memory on " +
                           std::to_string(report.tileThreads) + " thread" +
                           (report.tileThreads > 1 ? "s" : "") +
                           ": give more --memory or a smaller --depth (finished tiles are kept)");

@@ -1151,7 +1151,9 @@ class GltfTriangleStream final : public TriangleStream {
     TextureRef ref;
     ref.place = at;
     ref.wrapU = wrapU, ref.wrapV = wrapV;
-    if (const auto decoded = texelsOfImage_.find(t.source); decoded != texelsOfImage_.end()) {
+    // Another wrap of an image decoded already: its texels, shared (the least key of the image).
+    if (const auto decoded = textureOfImage_.lower_bound({t.source, WrapMode{}, WrapMode{}});
+        decoded != textureOfImage_.end() && std::get<0>(decoded->first) == t.source) {
       const TextureRef& first = textures_[size_t(decoded->second)];
       ref.path = first.path, ref.decoded = first.decoded;
       ref.width = first.width, ref.height = first.height;
@@ -1172,7 +1174,6 @@ class GltfTriangleStream final : public TriangleStream {
       }
     ref.decoded = rgb;
     ref.width = image.width, ref.height = image.height;
-    texelsOfImage_[t.source] = int32_t(textures_.size());
     return addTexture(std::move(ref), index, t.source);
   }
 
@@ -1341,9 +1342,8 @@ class GltfTriangleStream final : public TriangleStream {
   std::vector<TextureRef> textures_;
   std::map<int, int32_t> textureIndex_;  // glTF texture -> textures_
   std::map<std::tuple<int, WrapMode, WrapMode>, int32_t> textureOfImage_;  // image, wraps -> slot
-  std::map<int, int32_t> texelsOfImage_;  // image -> the first slot holding its texels
-  TextureBudget textureBudget_;           // ReadOptions::textureBudget
-  uint64_t decodedBytes_ = 0;             // textureBytes() of the images decoded
+  TextureBudget textureBudget_;  // ReadOptions::textureBudget
+  uint64_t decodedBytes_ = 0;    // textureBytes() of the images decoded
 };
 
 }  // namespace

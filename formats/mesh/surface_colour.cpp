@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "core/units.h"
 
 namespace svodag {
 
@@ -32,11 +33,10 @@ float srgb8ToLinear(uint8_t code) {
 
 void throwTexturePastBudget(const std::string& what, const std::string& sizeWords, uint64_t used,
                             const TextureBudget& budget) {
-  auto mib = [](uint64_t b) { return std::to_string((b + (1u << 19)) >> 20) + " MiB"; };
   throw Error(ErrorKind::Usage,
               what + ": " + sizeWords +
-                  (used ? ", after " + mib(used) + " of textures before it" : "") + ", more than " +
-                  (budget.words.empty() ? mib(budget.bytes) : budget.words));
+                  (used ? ", after " + mibText(used) + " of textures before it" : "") +
+                  ", more than " + (budget.words.empty() ? mibText(budget.bytes) : budget.words));
 }
 
 }  // namespace svodag

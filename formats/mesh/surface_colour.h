@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "core/units.h"
+
 namespace svodag {
 
 using LinearRgb = std::array<float, 3>;  // linear light, each channel in [0, 1]
@@ -51,8 +53,7 @@ inline uint64_t textureBytes(int64_t width, int64_t height) {
 // told from the image's header (the texture reader module's words and the glTF reader's).
 inline std::string textureSizeWords(int64_t width, int64_t height) {
   return "an image of " + std::to_string(width) + " x " + std::to_string(height) +
-         " texels takes " + std::to_string((textureBytes(width, height) + (1u << 19)) >> 20) +
-         " MiB with its pyramid";
+         " texels takes " + mibText(textureBytes(width, height)) + " with its pyramid";
 }
 
 // The bytes the textures of a build may take with their pyramids (its share of --memory), and
