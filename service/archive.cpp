@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <cstring>
 #include <memory>
+#include <optional>
 #include <set>
 #include <string_view>
 #include <utility>
@@ -112,15 +113,17 @@ class Utf8NamesHere {
 // The bytes of a zip's central directory as libarchive walks them: from the
 // end-of-directory record (the last one in the file's last 64 KiB + 22 bytes
 // whose directory fits before it, as libarchive finds it) back by its size,
-// or by the zip64 record's where a locator names one; 0: none found
-// (libarchive names that fault).
-uint64_t zipDirectoryBytes(int fd) {
+// or by the zip64 record's where a locator names one; none: no such record,
+// which every whole zip ends with (libarchive's streaming reader unpacked a
+// zip cut inside its directory).
+std::optional<uint64_t> zipDirectoryBytes(int fd) {
   struct stat st {};
-  if (::fstat(fd, &st) != 0 || st.st_size < 22) return 0;
+  if (::fstat(fd, &st) != 0 || st.st_size < 22) return std::nullopt;
   const uint64_t size = uint64_t(st.st_size);
   const uint64_t tailStart = size > 65557 ? size - 65557 : 0;
   std::vector<unsigned char> tail(size - tailStart);
-  if (::pread(fd, tail.data(), tail.size(), off_t(tailStart)) != ssize_t(tail.size())) return 0;
+  if (::pread(fd, tail.data(), tail.size(), off_t(tailStart)) != ssize_t(tail.size()))
+    return std::nullopt;
   for (size_t at = tail.size() - 22 + 1; at-- > 0;) {
     const unsigned char* p = &tail[at];
     if (std::memcmp(p, "PK\5\6", 4) != 0) continue;
@@ -136,7 +139,7 @@ uint64_t zipDirectoryBytes(int fd) {
     if (bytes + loadLittle(p + 16, 4) > eocd) continue;  // libarchive's own sanity check
     return bytes;
   }
-  return 0;
+  return std::nullopt;
 }
 
 struct ArchiveCloser {
@@ -155,6 +158,13 @@ struct Fd {
   }
 };
 
+// libarchive's words for its last fault; it may set none (a zip cut before
+// its central directory), and a null string appended crashed the server.
+std::string reasonOf(archive* a) {
+  const char* reason = archive_error_string(a);
+  return reason ? reason : "libarchive gives no reason";
+}
+
 }  // namespace
 
 std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
@@ -164,9 +174,13 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
   if (format == ArchiveFormat::Zip) {
     const Fd upload{::open(archivePath.c_str(), O_RDONLY | O_CLOEXEC)};
     if (upload.fd < 0) refuse(500, "cannot open the upload");
-    if (const uint64_t directory = zipDirectoryBytes(upload.fd);
-        directory > ArchiveLimits::kMaxDirectoryBytes)
-      refuse(400, "the zip archive's central directory takes " + std::to_string(directory) +
+    const std::optional<uint64_t> directory = zipDirectoryBytes(upload.fd);
+    if (!directory)
+      refuse(400,
+             "the upload is not a zip archive: it has no end of central directory "
+             "record (a zip cut short, or another kind of file)");
+    if (*directory > ArchiveLimits::kMaxDirectoryBytes)
+      refuse(400, "the zip archive's central directory takes " + std::to_string(*directory) +
                       " bytes (at most " + std::to_string(ArchiveLimits::kMaxDirectoryBytes) + ")");
   }
   std::unique_ptr<archive, ArchiveCloser> a(archive_read_new());
@@ -179,8 +193,7 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
   }
   const char* kind = format == ArchiveFormat::Zip ? "zip" : "tar";
   if (archive_read_open_filename(a.get(), archivePath.c_str(), 1 << 16) != ARCHIVE_OK)
-    refuse(400, std::string("the upload is not a ") + kind +
-                    " archive: " + archive_error_string(a.get()));
+    refuse(400, std::string("the upload is not a ") + kind + " archive: " + reasonOf(a.get()));
   Fd root{::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC)};
   if (root.fd < 0) refuse(500, "cannot open the upload's folder");
   std::set<std::string> files, folders;  // the names unpacked, as "a/b"
@@ -193,7 +206,7 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
     if (r == ARCHIVE_EOF) break;
     if (r != ARCHIVE_OK)
       refuse(400, std::string("the ") + kind + " archive is malformed after " +
-                      std::to_string(members) + " members: " + archive_error_string(a.get()));
+                      std::to_string(members) + " members: " + reasonOf(a.get()));
     // A zip's first header reads its central directory: bytes of the upload, not inflated.
     const uint64_t records = uint64_t(archive_filter_bytes(a.get(), 0) - before);
     if (format == ArchiveFormat::Tar && records > ArchiveLimits::kMaxRecordBytes)
@@ -246,7 +259,7 @@ std::string unpackArchive(const std::string& archivePath, ArchiveFormat format,
     for (;;) {
       const la_ssize_t n = archive_read_data(a.get(), buffer, sizeof buffer);
       if (n == 0) break;
-      if (n < 0) refuse(400, at + "cannot be unpacked: " + archive_error_string(a.get()));
+      if (n < 0) refuse(400, at + "cannot be unpacked: " + reasonOf(a.get()));
       bytes += uint64_t(n);
       if (bytes > limits.maxBytes)
         refuse(413, at + "the archive unpacks to more than " + std::to_string(limits.maxBytes) +

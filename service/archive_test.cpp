@@ -101,5 +101,22 @@ TEST(Archive, AZipsCentralDirectoryWithinItsCapIsUnpacked) {
   EXPECT_EQ(refusal.status, 0) << refusal.message;
 }
 
+// A zip cut short: libarchive set no error string for some cuts, and the
+// server appended the null string and died (SIGSEGV); a cut inside the
+// directory, its member whole, was unpacked. Every whole zip ends with its
+// end-of-directory record.
+TEST(Archive, AZipCutShortIsRefusedNotACrash) {
+  const std::string whole = zipWithDirectoryEntries(0);
+  const size_t directory = whole.find("PK\1\2");
+  for (const size_t length :
+       {size_t(20), size_t(40), directory, directory + 10, whole.size() - 1}) {
+    const ArchiveRefusal refusal = refusalOf(whole.substr(0, length));
+    EXPECT_EQ(refusal.status, 400) << length << ": " << refusal.message;
+    EXPECT_EQ(refusal.message,
+              "the upload is not a zip archive: it has no end of central directory record (a zip "
+              "cut short, or another kind of file)");
+  }
+}
+
 }  // namespace
 }  // namespace svodag::service
