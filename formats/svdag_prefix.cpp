@@ -153,7 +153,7 @@ void SvdagPrefix::readTable(std::span<const uint8_t> table) {
   if (checksum(table) != header_.tableChecksum)
     fail("section table", "checksum mismatch: the section table is corrupt");
   table_.resize(header_.sectionCount);
-  std::memcpy(table_.data(), table.data(), table.size());
+  if (!table.empty()) std::memcpy(table_.data(), table.data(), table.size());
   // A colour file's levels are all plain or all compact, as its level 0 says
   // (entry 1); checkEntry then holds every entry to that layout.
   if (colour_ && table_[1].kind == kCompactInteriorLevel) {

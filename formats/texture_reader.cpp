@@ -15,8 +15,17 @@
 
 namespace {
 
+// OpenImageIO gives one line per fault it met (a TIFF cut short: one per strip); an error is
+// one line, so they are joined by "; " and the last newline dropped.
+std::string oneLine(std::string message) {
+  while (!message.empty() && message.back() == '\n') message.pop_back();
+  for (size_t at = message.find('\n'); at != std::string::npos; at = message.find('\n', at))
+    message.replace(at, 1, "; ");
+  return message;
+}
+
 int fail(char* error, size_t errorSize, const std::string& message) {
-  std::snprintf(error, errorSize, "%s", message.c_str());
+  std::snprintf(error, errorSize, "%s", oneLine(message).c_str());
   return 1;
 }
 
@@ -42,6 +51,18 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
                 std::string(spec.deep ? "a deep image" : "a volume") + " of " +
                     std::to_string(spec.width) + " x " + std::to_string(spec.height) + " x " +
                     std::to_string(spec.depth) + " texels is not a texture this reader takes");
+  // A cube map is six faces stacked into one image, and a file of several images (a multi-page
+  // TIFF, a multi-part EXR, a GIF's frames) holds more than one picture: read as one texture,
+  // the mesh would silently get a face or a page that was not meant for it.
+  if (spec.get_string_attribute("textureformat") == "CubeFace Environment")
+    return fail(error, errorSize,
+                "a cube map (six faces of an environment) is not a texture this reader takes");
+  if (in->seek_subimage(1, 0))
+    return fail(error, errorSize,
+                "the file holds several images (pages, parts or frames): which one is the "
+                "texture is not known; give a file of one image");
+  (void)in->geterror();  // a reader may note the missing second image as an error
+  if (!in->seek_subimage(0, 0)) return fail(error, errorSize, in->geterror());
   // A picture a mesh can use: at most 65536 texels a side and 2^30 in all.
   if (!svodag::isTextureSize(spec.width, spec.height) || channels <= 0)
     return fail(error, errorSize,

@@ -185,7 +185,7 @@ void remapLevel(const std::vector<TileState>& tiles, int l, bool leaves,
         throw;
       }
       ::close(fd);
-      if (!leaves) {
+      if (!leaves && !bytes.empty()) {  // memcpy from an empty vector's null data() is undefined
         map.resize(size_t((childMapRegions[t + 1] - childMapRegions[t]) / 4));
         readExactlyAt(childMap->fd(), childMap->path(), map.data(), map.size() * 4,
                       childMapRegions[t]);

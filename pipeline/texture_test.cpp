@@ -178,4 +178,66 @@ TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
                                  ": JPEG error: Premature end of JPEG file (\"" + jpg + "\")");
 }
 
+// A cube map's six faces come out of OpenImageIO as one image stacked 1 x 6, and a multi-page
+// TIFF as its first page: either was built as a texture with nothing said.
+TEST(TextureAttack, ACubeMapOrAFileOfSeveralImagesIsRefused) {
+  const testing::ScratchDir dir("svodag-texcube");
+  const std::string dds = dir.file("t.dds");
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  const uint32_t width = 4, height = 4;
+  u32(bytes, 124);                       // header size
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000);  // caps, height, width, pixel format
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, 0), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
+  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200 | 0xfc00), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height * 6; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  std::ofstream(dds, std::ios::binary) << bytes;
+  EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
+                                 ": a cube map (six faces of an environment) is not a texture "
+                                 "this reader takes");
+
+  const std::string tif = dir.file("pages.tif");
+  const uint8_t page[2 * 2 * 3] = {255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255};
+  const OIIO::ImageSpec specs[2] = {OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::UINT8),
+                                    OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::UINT8)};
+  auto out = OIIO::ImageOutput::create(tif);
+  ASSERT_TRUE(out && out->open(tif, 2, specs) && out->write_image(OIIO::TypeDesc::UINT8, page) &&
+              out->open(tif, specs[1], OIIO::ImageOutput::AppendSubimage) &&
+              out->write_image(OIIO::TypeDesc::UINT8, page) && out->close());
+  EXPECT_EQ(inputError(tif), "m.mtl:4: texture " + tif +
+                                 ": the file holds several images (pages, parts or frames): "
+                                 "which one is the texture is not known; give a file of one "
+                                 "image");
+  // The same page alone is a texture.
+  const std::string one = dir.file("one.tif");
+  out = OIIO::ImageOutput::create(one);
+  ASSERT_TRUE(out && out->open(one, specs[0]) && out->write_image(OIIO::TypeDesc::UINT8, page) &&
+              out->close());
+  EXPECT_EQ(inputError(one), "no error");
+}
+
+// OpenImageIO reports a TIFF cut short with a line per strip it could not read: the error is
+// one line, its faults joined.
+TEST(TextureAttack, AnErrorOfSeveralLinesIsOneLine) {
+  const testing::ScratchDir dir("svodag-texlines");
+  const std::string tif = dir.file("t.tif");
+  std::vector<uint8_t> texels(64 * 64 * 3);
+  for (size_t i = 0; i < texels.size(); ++i) texels[i] = uint8_t(i * 7919 % 251);
+  OIIO::ImageSpec spec(64, 64, 3, OIIO::TypeDesc::UINT8);
+  spec.attribute("tiff:RowsPerStrip", 8);
+  auto out = OIIO::ImageOutput::create(tif);
+  ASSERT_TRUE(out && out->open(tif, spec) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  std::filesystem::resize_file(tif, std::filesystem::file_size(tif) / 2);
+  const std::string error = inputError(tif);
+  EXPECT_EQ(error.find('\n'), std::string::npos) << error;
+  EXPECT_NE(error.find("; "), std::string::npos) << error;
+  EXPECT_EQ(error.rfind("m.mtl:4: texture " + tif + ": ", 0), 0u) << error;
+}
+
 }  // namespace svodag
