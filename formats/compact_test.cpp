@@ -359,9 +359,10 @@ TEST(Compact, EachLevelTakesTheLayoutWhoseReferencesTakeFewerBits) {
             l == 0 ? std::vector<uint32_t>{0}
                    : compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1]);
         // The order is layout 1's, whatever this level's layout.
-        if (l > 0)
+        if (l > 0) {
           EXPECT_EQ(order, compactStoredOrder(level.nodeCount(), sym.interior[size_t(l) - 1],
                                               compact::kLayoutFollows));
+        }
         std::array<std::vector<uint8_t>, 3> bytes;
         std::vector<uint64_t> next;
         for (int layout : {compact::kLayoutFollows, compact::kLayoutWidthsInParentOrder,

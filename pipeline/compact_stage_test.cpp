@@ -74,9 +74,10 @@ class CompactBuild : public ::testing::Test {
     }
     const auto expected = bytesOf(converted);
     ASSERT_FALSE(expected.empty());
-    if (bothLayouts)
+    if (bothLayouts) {
       EXPECT_EQ(layoutsOf(SvdagFile::open(converted).contents().compactLevels), kBothLayouts)
           << name;
+    }
     for (int tileDepth = o.depth; tileDepth >= std::max(3, o.depth - 3); --tileDepth)
       for (int threads : {1, 2}) {
         BuildOptions t = o;
@@ -185,7 +186,9 @@ void CompactBuild::expectStageBytes(int depth) {
     // The writer's layouts: children that follow (code 3) on the upper levels, three
     // widths where the references go into shared nodes; both in the one file.
     ASSERT_EQ(expected.levels[0][compact::kLayoutByte], compact::kLayoutFollows);
-    if (depth >= 7) ASSERT_EQ(layoutsOf(expected.levels), kBothLayouts);
+    if (depth >= 7) {
+      ASSERT_EQ(layoutsOf(expected.levels), kBothLayouts);
+    }
     CompactStageOptions options;
     options.group = group;
     options.threads = 2;
