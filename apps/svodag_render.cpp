@@ -43,8 +43,15 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
   // The tracing layout is copied from the plain DAG; in place, compact levels are not expanded.
   const SvdagFile file = SvdagFile::open(scene.dag, layout == "tracing");
   // A compact (version 2) file is traced in place too, not expanded.
-  const auto tracer = makeFileTracer(file.contents(),
-                                     layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
+  const auto tracer = [&] {
+    try {
+      return makeFileTracer(file.contents(),
+                            layout == "tracing" ? DagLayout::Tracing : DagLayout::InPlace);
+    } catch (const Error&) {
+      file.throwIfChanged();  // the tracing layout's copy read a file rewritten under it
+      throw;
+    }
+  }();
   if (file.contents().symmetryGroup != 0 && layout != "tracing")
     std::fprintf(stderr, "%s: compact levels (%d transforms) traced in place, %llu bytes\n",
                  scene.dag.c_str(), file.contents().symmetryGroup,

@@ -44,6 +44,18 @@ struct Dag {
 
 inline uint32_t childMaskOf(uint32_t headerWord) { return headerWord & 0xffu; }
 
+// Child reference `i` of the node at `word` of an interior level, or 0 where the slot lies past
+// the level or the reference at or past `below` (the words, or the leaves, of the level under
+// it). For walks over a file mapped shared, which a rewrite in place since its validation may
+// have filled with any value: 0 is always a node there, so the walk makes a wrong picture that
+// the owner's change check voids, never a fault.
+inline uint32_t childWithin(std::span<const uint32_t> level, uint64_t word, uint64_t i,
+                            uint64_t below) {
+  const uint64_t at = word + 1 + i;
+  const uint32_t ref = at < level.size() ? level[at] : 0;
+  return ref < below ? ref : 0;
+}
+
 // Number of nodes in an interior level (walks the words; assumes a valid level).
 uint64_t interiorNodeCount(std::span<const uint32_t> words);
 

@@ -17,14 +17,16 @@ class SlabBuilder {
 
   // The slab and the voxel count of the node at word `word` of interior level `level`.
   void build(int level, uint32_t word) {
-    const uint32_t* node = dag_.interior[size_t(level)].data() + word;
-    const uint32_t mask = childMaskOf(node[0]);
+    const std::span<const uint32_t> words = dag_.interior[size_t(level)];
+    const uint32_t mask = childMaskOf(words[word]);
     if (level + 1 == depth_ - 2) {  // its children are bricks
       std::array<uint64_t, 8> bricks{};
       double count = 0;
       for (int i = 0, octant = 0; octant < 8; ++octant)
         if (mask >> octant & 1)
-          count += double(std::popcount(bricks[size_t(octant)] = dag_.leaves[node[1 + i++]]));
+          count += double(std::popcount(
+              bricks[size_t(octant)] =
+                  dag_.leaves[childWithin(words, word, uint64_t(i++), dag_.leaves.size())]));
       slabs_[size_t(level)][word] = slabOfBricks(bricks);
       voxels_[size_t(level)][word] = float(count);
       return;
@@ -34,7 +36,7 @@ class SlabBuilder {
     double count = 0;
     for (int i = 0, octant = 0; octant < 8; ++octant)
       if (mask >> octant & 1) {
-        const uint32_t ref = node[1 + i++];
+        const uint32_t ref = childWithin(words, word, uint64_t(i++), below(level));
         children[size_t(octant)] = slabs_[size_t(level) + 1][ref];
         count += weight[size_t(octant)] = double(voxels_[size_t(level) + 1][ref]);
       }
@@ -51,6 +53,12 @@ class SlabBuilder {
   }
 
  private:
+  // The references' bound under interior level `level` (childWithin, core/dag.h): the file is
+  // mapped shared, and one rewritten since it was validated was read out of bounds here.
+  uint64_t below(int level) const {
+    return level + 1 < depth_ - 2 ? dag_.interior[size_t(level) + 1].size() : dag_.leaves.size();
+  }
+
   // A part of the node being bounded: a descendant (an interior node, or a
   // brick) at `offset` in the node's units, `scale` of its width.
   struct Part {
@@ -78,13 +86,13 @@ class SlabBuilder {
     int opened = 0;
     stack_.clear();
     auto pushChildren = [&](int l, uint32_t w, const std::array<double, 3>& offset, double scale) {
-      const uint32_t* node = dag_.interior[size_t(l)].data() + w;
-      const uint32_t mask = childMaskOf(node[0]);
+      const std::span<const uint32_t> words = dag_.interior[size_t(l)];
+      const uint32_t mask = childMaskOf(words[w]);
       const size_t first = stack_.size();
       const double half = scale * 0.5;
       for (int i = 0, octant = 0; octant < 8; ++octant) {
         if (!(mask >> octant & 1)) continue;
-        Part part{l + 1, node[1 + i++], offset, half, 0, 0};
+        Part part{l + 1, childWithin(words, w, uint64_t(i++), below(l)), offset, half, 0, 0};
         for (int a = 0; a < 3; ++a) part.offset[size_t(a)] += half * double(octant >> a & 1);
         const double at = n[0] * part.offset[0] + n[1] * part.offset[1] + n[2] * part.offset[2];
         if (part.level == depth_ - 2) {  // a brick: its box

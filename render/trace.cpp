@@ -156,15 +156,19 @@ class TracingDagTree {
     auto place = [&](auto& self, int level, uint32_t word) -> uint64_t {
       const size_t l = size_t(level);
       if (l > 0 && placed[l][word] != 0) return placed[l][word] - 1;
-      const uint32_t* node = dag.interior[l].data() + word;
-      const int count = std::popcount(childMaskOf(node[0]));
+      // Every reference is kept within the level below (childWithin): the file is mapped
+      // shared, and one rewritten since it was validated was read out of bounds here.
+      const std::span<const uint32_t> words = dag.interior[l];
+      const uint64_t below =
+          level + 1 < depth_ - 2 ? dag.interior[l + 1].size() : dag.leaves.size();
+      const int count = std::popcount(childMaskOf(words[word]));
       const uint64_t block = used;
       if (used + uint64_t(count) > children)
         throw Error(ErrorKind::Internal, "the DAG's children outnumber its words");
       if (l > 0) placed[l][word] = uint32_t(block + 1);
       used += uint64_t(count);
       for (int i = 0; i < count; ++i) {
-        const uint32_t ref = node[1 + i];
+        const uint32_t ref = childWithin(words, word, uint64_t(i), below);
         entries_[block + size_t(i)] = level + 1 < depth_ - 2
                                           ? uint64_t(slabs[l + 1][ref]) << kSlabShift |
                                                 self(self, level + 1, ref) << kBlockShift |

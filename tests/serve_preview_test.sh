@@ -6,7 +6,8 @@
 # --preview-memory. Each child is held at its crash point preview-traced
 # (after validation, before the trace) with SVODAG_CRASH_AT, which it
 # inherits from the server. The same rewrite under `svodag render` (held
-# after validation) is an I/O error naming the file, not a crash, with colour too.
+# after validation) is an I/O error naming the file, not a crash, in either layout and
+# with colour too.
 #   tests/serve_preview_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
 svodag=$1
@@ -117,6 +118,21 @@ wait "$cli" || rc=$?
 [ "$rc" = 5 ] || fail "svodag render of a DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
 grep -q "cli.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
 [ ! -e "$work/cli.png" ] || fail "a picture was written from a changed DAG"
+
+# --- the same under --layout tracing: its copy walks the rewritten DAG -------------
+# (the copy and its slabs read every reference unchecked: a segmentation fault)
+rm -f "$work/cli.png"
+cp "$root/keep.svdag" "$work/cli.svdag"
+SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/cli.svdag" -o "$work/cli.png" --width 64 --height 64 --layout tracing 2>"$work/render.err" &
+cli=$!
+wait_stopped "$cli"
+hostile "$work/cli.svdag"
+kill -CONT "$cli"
+rc=0
+wait "$cli" || rc=$?
+[ "$rc" = 5 ] || fail "svodag render --layout tracing of a DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
+grep -q "cli.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
+[ ! -e "$work/cli.png" ] || fail "a picture was written from a changed DAG (tracing layout)"
 
 # --- the same with colour: the colour lookups walk the rewritten DAG too -------
 "$svodag" build "$(dirname "$0")/data/avocado_lite.ply" -o "$work/colour.svdag" --depth 6 >/dev/null
