@@ -13,6 +13,8 @@
 #include <map>
 #include <random>
 
+#include <OpenImageIO/imageio.h>
+
 #include "core/error.h"
 #include "core/octree_index.h"
 #include "core/reduce.h"
@@ -281,16 +283,10 @@ TEST(ColourBuild, UncolouredTilesTakeTheColourFromAbove) {
   }
 }
 
-// A glTF's texture, decoded by its reader, travels through the work
-// directory (bins/texture-0.rgb32f) to the tiles: plan, two shards, merge.
-TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
-  const testing::ScratchDir dir("svodag-colour-build");
-  const std::string glb = kData + "LeePerrySmith_plain.glb";
-  BuildOptions o = optionsFor(glb, dir, "glb", 6);
-  o.tileDepth = 3;
+// The colour levels of a build planned, then built in two shards, then merged.
+Levels plannedColourLevels(BuildOptions o) {
   o.planOnly = true;
   build(o);
-  EXPECT_TRUE(fs::exists(WorkLayout(o.workDir).decodedTexture(0)));
   for (int shard = 0; shard < 2; ++shard) {
     ShardOptions s;
     s.workDir = o.workDir, s.shard = shard, s.shards = 2, s.threads = 1;
@@ -306,8 +302,75 @@ TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
         << e.what();
   }
   Levels got;
-  for (int g = 0; g <= 6; ++g) got.push_back(bytesOf(WorkLayout(o.workDir).colourLevel(g)));
+  for (int g = 0; g <= o.depth; ++g) got.push_back(bytesOf(WorkLayout(o.workDir).colourLevel(g)));
+  return got;
+}
+
+// A glTF's texture, decoded by its reader, travels through the work
+// directory (bins/texture-0.rgb32f) to the tiles: plan, two shards, merge.
+TEST(ColourBuild, DecodedTexturesReachTheTilesOfAPlan) {
+  const testing::ScratchDir dir("svodag-colour-build");
+  const std::string glb = kData + "LeePerrySmith_plain.glb";
+  BuildOptions o = optionsFor(glb, dir, "glb", 6);
+  o.tileDepth = 3;
+  const Levels got = plannedColourLevels(o);
+  EXPECT_TRUE(fs::exists(WorkLayout(o.workDir).decodedTexture(0)));
   expectLevels(inCoreLevels(glb, 6), got, "plan, shards, merge");
+}
+
+// One image under two samplers (Clamp and Repeat) is two textures of one image's texels: the
+// work directory holds its texels once, the second texture names the first's
+// ("texels_of"), and the tiles sample each with its own wrap mode. They were written (and
+// read back, and held) once per texture.
+TEST(ColourBuild, OneImageOfTwoSamplersTravelsToTheTilesOnce) {
+  const testing::ScratchDir dir("svodag-colour-samplers");
+  const std::string png = dir.file("t.png");
+  const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
+  auto out = OIIO::ImageOutput::create(png);
+  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close());
+  // Two triangles (z = 0 and z = 1), each its own material and texture; UVs past [0, 1].
+  std::string bin;
+  auto put = [&](std::initializer_list<float> values) {
+    for (float v : values) bin.append(reinterpret_cast<const char*>(&v), sizeof v);
+  };
+  put({0, 0, 0, 1, 0, 0, 0, 1, 0});
+  put({0, 0, 1, 1, 0, 1, 0, 1, 1});
+  put({-1, 0.5, 2, 0.5, 0.5, 0.5});
+  writeBytes(dir.file("m.bin"), bin);
+  auto view = [](int offset, int length) {
+    return R"({"buffer":0,"byteOffset":)" + std::to_string(offset) + R"(,"byteLength":)" +
+           std::to_string(length) + "}";
+  };
+  auto positions = [](int view, int z) {
+    return R"({"bufferView":)" + std::to_string(view) +
+           R"(,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,)" + std::to_string(z) +
+           R"(],"max":[1,1,)" + std::to_string(z) + "]}";
+  };
+  const std::string gltf = dir.file("m.gltf");
+  writeBytes(
+      gltf,
+      R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      R"("buffers":[{"uri":"m.bin","byteLength":96}],"bufferViews":[)" +
+          view(0, 36) + "," + view(36, 36) + "," + view(72, 24) + R"(],"accessors":[)" +
+          positions(0, 0) + "," + positions(1, 1) +
+          R"(,{"bufferView":2,"componentType":5126,"count":3,"type":"VEC2"}],)"
+          R"("meshes":[{"primitives":[{"attributes":{"POSITION":0,"TEXCOORD_0":2},"material":0},)"
+          R"({"attributes":{"POSITION":1,"TEXCOORD_0":2},"material":1}]}],)"
+          R"("materials":[{"pbrMetallicRoughness":{"baseColorTexture":{"index":0}}},)"
+          R"({"pbrMetallicRoughness":{"baseColorTexture":{"index":1}}}],)"
+          R"("samplers":[{"wrapS":33071,"wrapT":33071},{"wrapS":10497,"wrapT":10497}],)"
+          R"("textures":[{"source":0,"sampler":0},{"source":0,"sampler":1}],)"
+          R"("images":[{"uri":"t.png"}]})");
+  BuildOptions o = optionsFor(gltf, dir, "samplers", 6);
+  o.tileDepth = 3;
+  const Levels got = plannedColourLevels(o);
+  const WorkLayout work(o.workDir);
+  EXPECT_TRUE(fs::exists(work.decodedTexture(0)));
+  EXPECT_FALSE(fs::exists(work.decodedTexture(1)));
+  const std::vector<uint8_t> list = bytesOf(work.textures());
+  EXPECT_NE(std::string(list.begin(), list.end()).find(R"("texels_of": 0)"), std::string::npos);
+  expectLevels(inCoreLevels({gltf}, 6), got, "plan, shards, merge");
 }
 
 // A textures' list cut short by hand is an error naming the bins, not a

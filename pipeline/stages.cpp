@@ -82,11 +82,17 @@ void refuseTrianglesOverTheVoxelLimit(const std::vector<Triangle>& batch,
 // reader decoded itself (glTF's images) in files of their own.
 void writeTextureList(const WorkDir& work, const std::vector<TextureRef>& refs) {
   nlohmann::json list = nlohmann::json::array();
+  std::map<const void*, size_t> written;  // the ref whose file holds each image's texels
   for (size_t i = 0; i < refs.size(); ++i) {
     const TextureRef& r = refs[i];
     nlohmann::json entry = {
         {"path", r.path}, {"place", r.place}, {"wrap_u", int(r.wrapU)}, {"wrap_v", int(r.wrapV)}};
-    if (r.decoded) {
+    // One image under several wrap modes (glTF samplers): its texels once, named by the others.
+    if (const auto first = r.decoded ? written.find(r.decoded.get()) : written.end();
+        first != written.end()) {
+      entry["texels_of"] = first->second;
+    } else if (r.decoded) {
+      written.emplace(r.decoded.get(), i);
       AtomicFileWriter texels(work.decodedTexture(i), false);
       texels.write(r.decoded->data(), r.decoded->size() * sizeof(float));
       texels.commit();
@@ -116,7 +122,13 @@ std::vector<TextureRef> readTextureList(const WorkLayout& work) {
       if (wrapU < 0 || wrapU > 2 || wrapV < 0 || wrapV > 2)
         throw damaged("a wrap mode out of range");
       r.wrapU = WrapMode(wrapU), r.wrapV = WrapMode(wrapV);
-      if (entry.contains("width")) {
+      if (entry.contains("texels_of")) {
+        const size_t first = entry.at("texels_of").get<size_t>();
+        if (first >= refs.size() || !refs[first].decoded)
+          throw damaged("texture " + std::to_string(refs.size()) + "'s texels_of " +
+                        std::to_string(first) + " is not a decoded texture before it");
+        r.decoded = refs[first].decoded, r.width = refs[first].width, r.height = refs[first].height;
+      } else if (entry.contains("width")) {
         r.width = entry.at("width").get<int>(), r.height = entry.at("height").get<int>();
         if (r.width <= 0 || r.height <= 0 || r.width > 65536 || r.height > 65536)
           throw damaged("a decoded texture of " + std::to_string(r.width) + " x " +

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <mutex>
 
 #include "core/cpu_features.h"
@@ -18,10 +19,11 @@ namespace svodag {
 
 Texture::Texture(int width, int height, std::vector<float> rgb, WrapMode wrapU, WrapMode wrapV)
     : wrapU_(wrapU), wrapV_(wrapV) {
-  levels_.push_back({width, height, std::move(rgb)});
+  auto levels = std::make_shared<std::vector<Level>>();
+  levels->push_back({width, height, std::move(rgb)});
   // Each level the mean of 2x2 texels of the one below (a last odd row or column counts twice).
-  while (levels_.back().width > 1 || levels_.back().height > 1) {
-    const Level& below = levels_.back();
+  while (levels->back().width > 1 || levels->back().height > 1) {
+    const Level& below = levels->back();
     Level up{std::max(1, below.width / 2), std::max(1, below.height / 2), {}};
     up.rgb.resize(size_t(up.width) * size_t(up.height) * 3);
     for (int y = 0; y < up.height; ++y)
@@ -36,13 +38,17 @@ Texture::Texture(int width, int height, std::vector<float> rgb, WrapMode wrapU, 
             }
           up.rgb[(size_t(y) * size_t(up.width) + size_t(x)) * 3 + size_t(k)] = sum / 4;
         }
-    levels_.push_back(std::move(up));
+    levels->push_back(std::move(up));
   }
+  levels_ = std::move(levels);
 }
+
+Texture::Texture(const Texture& texels, WrapMode wrapU, WrapMode wrapV)
+    : levels_(texels.levels_), wrapU_(wrapU), wrapV_(wrapV) {}
 
 uint64_t Texture::bytes() const {
   uint64_t total = 0;
-  for (const Level& level : levels_) total += level.rgb.size() * sizeof(float);
+  for (const Level& level : *levels_) total += level.rgb.size() * sizeof(float);
   return total;
 }
 
@@ -95,12 +101,13 @@ namespace {
 // Two builds (core/cpu_features.h): x86-64-v2 rounds floor in one
 // instruction where the baseline calls libm; every number is the baseline's.
 SVODAG_BUILT_FOR_X86_64_V2 LinearRgb Texture::sample(double u, double v, double level) const {
-  level = std::clamp(level, 0.0, double(levels_.size() - 1));
+  const std::vector<Level>& levels = *levels_;
+  level = std::clamp(level, 0.0, double(levels.size() - 1));
   const int lo = int(std::floor(level));
   const double t = level - lo;
-  const LinearRgb a = bilinear(levels_[size_t(lo)], u, v);
-  if (t == 0 || lo + 1 >= int(levels_.size())) return a;
-  const LinearRgb b = bilinear(levels_[size_t(lo) + 1], u, v);
+  const LinearRgb a = bilinear(levels[size_t(lo)], u, v);
+  if (t == 0 || lo + 1 >= int(levels.size())) return a;
+  const LinearRgb b = bilinear(levels[size_t(lo) + 1], u, v);
   return {float((1 - t) * a[0] + t * b[0]), float((1 - t) * a[1] + t * b[1]),
           float((1 - t) * a[2] + t * b[2])};
 }
@@ -148,7 +155,22 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
   const ReaderModule reader = needsReader ? loadReader(readerPath) : ReaderModule{};
   uint64_t used = 0;  // Texture::bytes() of those read
+  // The texture made first from each image (its decoded texels, or its file): later refs of it
+  // share its texels under their own wrap modes, charged nothing more.
+  std::map<const void*, size_t> ofDecoded;
+  std::map<std::string, size_t> ofFile;
   for (const TextureRef& ref : refs) {
+    const auto made = ref.decoded ? ofDecoded.find(ref.decoded.get()) : ofDecoded.end();
+    const auto read = ref.decoded ? ofFile.end() : ofFile.find(ref.path);
+    if (made != ofDecoded.end() || read != ofFile.end()) {
+      const Texture& first = textures[made != ofDecoded.end() ? made->second : read->second];
+      textures.emplace_back(first, ref.wrapU, ref.wrapV);
+      continue;
+    }
+    if (ref.decoded)
+      ofDecoded.emplace(ref.decoded.get(), textures.size());
+    else
+      ofFile.emplace(ref.path, textures.size());
     if (ref.decoded) {
       if (textureBytes(ref.width, ref.height) > budget.bytes - std::min(used, budget.bytes))
         throwTexturePastBudget(ref.place + ": texture " + ref.path,

@@ -5,6 +5,7 @@
 // Read through the texture reader module (formats/texture_reader.h),
 // dlopen'ed on first use: a build without a texture never loads it.
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -16,16 +17,21 @@ class Texture {
  public:
   // Texels rows top first, linear light, 3 floats each.
   Texture(int width, int height, std::vector<float> rgb, WrapMode wrapU, WrapMode wrapV);
+  // The texels and pyramid of `texels`, shared (not copied), under other wrap modes: one image
+  // a mesh samples with several (glTF samplers) is held once.
+  Texture(const Texture& texels, WrapMode wrapU, WrapMode wrapV);
 
-  int width() const { return levels_[0].width; }
-  int height() const { return levels_[0].height; }
-  int levelCount() const { return int(levels_.size()); }
+  int width() const { return (*levels_)[0].width; }
+  int height() const { return (*levels_)[0].height; }
+  int levelCount() const { return int(levels_->size()); }
 
   // The colour at (u, v) (v up: v = 1 is the image's top row) on `level`
   // (0 = the texels; fractional levels blend the two nearest).
   LinearRgb sample(double u, double v, double level) const;
-  // Bytes held, all levels.
+  // Bytes held, all levels (shared ones too).
   uint64_t bytes() const;
+  // Whether `other` holds these very texels (the constructor that shares them).
+  bool sharesTexelsWith(const Texture& other) const { return levels_ == other.levels_; }
 
  private:
   struct Level {
@@ -33,7 +39,7 @@ class Texture {
     std::vector<float> rgb;
   };
   LinearRgb bilinear(const Level& level, double u, double v) const;
-  std::vector<Level> levels_;
+  std::shared_ptr<const std::vector<Level>> levels_;
   WrapMode wrapU_, wrapV_;
 };
 

@@ -90,7 +90,10 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
               out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
   const uint64_t one = textureBytes(64, 32);
   EXPECT_EQ(one, (64 * 32 + 32 * 16 + 16 * 8 + 8 * 4 + 4 * 2 + 2 * 1 + 1 * 1) * 12u);
-  const TextureRef a{png, "m.mtl:2"}, b{png, "m.mtl:5"};
+  // Another file of the same image: one file named twice is read (and charged) once.
+  const std::string png2 = dir + "/t2.png";
+  std::filesystem::copy_file(png, png2);
+  const TextureRef a{png, "m.mtl:2"}, b{png2, "m.mtl:5"};
   const std::vector<Texture> fits = readTextures({a}, SVODAG_TEXTURE_READER, "", {one, ""});
   ASSERT_EQ(fits.size(), 1u);
   EXPECT_EQ(fits[0].bytes(), one);
@@ -108,7 +111,9 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
       ": texture " + png + ": an image of 64 x 32 texels takes 0 MiB with its pyramid";
   EXPECT_EQ(refusal({a}, one - 1), "m.mtl:2" + words + ", more than the share");
   EXPECT_EQ(refusal({a, b}, 2 * one - 1),
-            "m.mtl:5" + words + ", after 0 MiB of textures before it, more than the share");
+            "m.mtl:5: texture " + png2 +
+                ": an image of 64 x 32 texels takes 0 MiB with its pyramid, after 0 MiB of "
+                "textures before it, more than the share");
   // Texels a mesh's reader decoded (glTF's) are held to the same budget: they were copied in
   // whatever their size.
   TextureRef decoded{"m.glb", "m.glb: texture 0 (image 0)"};
@@ -238,6 +243,46 @@ TEST(TextureAttack, AnErrorOfSeveralLinesIsOneLine) {
   EXPECT_EQ(error.find('\n'), std::string::npos) << error;
   EXPECT_NE(error.find("; "), std::string::npos) << error;
   EXPECT_EQ(error.rfind("m.mtl:4: texture " + tif + ": ", 0), 0u) << error;
+}
+
+// One image named with several wrap modes (glTF samplers, or one map_Kd file in two
+// materials): its texels are held once and charged once, each texture sampling with its own
+// wraps. They were copied and charged per wrap mode: two fitted a budget of one no longer.
+TEST(Texture, RefsOfOneImageShareItsTexelsUnderTheirOwnWraps) {
+  const std::vector<float> redBlue = {1, 0, 0, 0, 0, 1};  // 2 x 1 texels, linear
+  TextureRef repeat{"m.glb", "m.glb: texture 0 (image 0)"};
+  repeat.decoded = std::make_shared<const std::vector<float>>(redBlue);
+  repeat.width = 2, repeat.height = 1;
+  TextureRef clamp = repeat;
+  clamp.place = "m.glb: texture 1 (image 0)", clamp.wrapU = WrapMode::Clamp;
+  const uint64_t one = textureBytes(2, 1);
+  const std::vector<Texture> t =
+      readTextures({repeat, clamp}, SVODAG_TEXTURE_READER, "", {one, "one image"});
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_TRUE(t[0].sharesTexelsWith(t[1]));
+  EXPECT_EQ(t[0].sample(1.25, 0.5, 0), (LinearRgb{1, 0, 0}));  // 0.25 again: red
+  EXPECT_EQ(t[1].sample(1.25, 0.5, 0), (LinearRgb{0, 0, 1}));  // the last texel: blue
+  // Other texels are another image, even of the same size and values.
+  TextureRef other = clamp;
+  other.decoded = std::make_shared<const std::vector<float>>(redBlue);
+  EXPECT_FALSE(readTextures({repeat, other}, SVODAG_TEXTURE_READER)[0].sharesTexelsWith(
+      readTextures({repeat, other}, SVODAG_TEXTURE_READER)[1]));
+
+  // A file named twice is read once.
+  const testing::ScratchDir dir("svodag-texshare");
+  const std::string png = dir.file("t.png");
+  const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
+  auto out = OIIO::ImageOutput::create(png);
+  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close());
+  TextureRef first{png, "m.mtl:4"}, second{png, "m.mtl:9"};
+  second.wrapU = WrapMode::Clamp;
+  const std::vector<Texture> read =
+      readTextures({first, second}, SVODAG_TEXTURE_READER, "", {one, "one image"});
+  ASSERT_EQ(read.size(), 2u);
+  EXPECT_TRUE(read[0].sharesTexelsWith(read[1]));
+  EXPECT_EQ(read[0].sample(1.25, 0.5, 0), (LinearRgb{1, 0, 0}));
+  EXPECT_EQ(read[1].sample(1.25, 0.5, 0), (LinearRgb{0, 0, 1}));
 }
 
 }  // namespace svodag
