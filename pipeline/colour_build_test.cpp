@@ -13,8 +13,6 @@
 #include <map>
 #include <random>
 
-#include <OpenImageIO/imageio.h>
-
 #include "core/error.h"
 #include "core/octree_index.h"
 #include "core/reduce.h"
@@ -26,6 +24,7 @@
 #include "pipeline/texture.h"
 #include "pipeline/voxelize.h"
 #include "pipeline/workdir.h"
+#include "tests/support/image_files.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag {
@@ -326,9 +325,7 @@ TEST(ColourBuild, OneImageOfTwoSamplersTravelsToTheTilesOnce) {
   const testing::ScratchDir dir("svodag-colour-samplers");
   const std::string png = dir.file("t.png");
   const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
-  auto out = OIIO::ImageOutput::create(png);
-  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close());
+  ASSERT_TRUE(testing::writeImage8(png, 2, 1, 3, texels));
   // Two triangles (z = 0 and z = 1), each its own material and texture; UVs past [0, 1].
   std::string bin;
   auto put = [&](std::initializer_list<float> values) {

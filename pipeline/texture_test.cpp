@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "pipeline/texture.h"
+#include "tests/support/image_files.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag {
@@ -29,6 +30,25 @@ std::string inputError(const std::string& path) {
   return "no error";
 }
 
+// A DDS of 32-bit RGBA texels, all blue: `depth` slices (a volume, caps2 0x200000) or, with
+// depth 0, `slices` images of one size (a cube map's six faces: caps2 0x200 | 0xfc00).
+std::string ddsOf(uint32_t width, uint32_t height, uint32_t depth, uint32_t caps2,
+                  uint32_t slices) {
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  u32(bytes, 124);  // header size; caps, height, width, pixel format, and depth if a volume
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | (depth ? 0x800000 : 0));
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, depth), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
+  u32(bytes, 0x1000 | 0x8), u32(bytes, caps2), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height * slices; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  return bytes;
+}
+
 }  // namespace
 
 TEST(TextureAttack, ANaNOrInfiniteTexelIsAnErrorNamingIt) {
@@ -41,9 +61,7 @@ TEST(TextureAttack, ANaNOrInfiniteTexelIsAnErrorNamingIt) {
     float texels[2 * 2 * 3] = {0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f,
                                0.5f, 0.5f, 0.5f, 0.5f, 0.5f, 0.5f};
     texels[(1 * 2 + 0) * 3 + 1] = bad;  // texel (0, 1), green
-    auto out = OIIO::ImageOutput::create(exr);
-    ASSERT_TRUE(out && out->open(exr, OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::FLOAT)) &&
-                out->write_image(OIIO::TypeDesc::FLOAT, texels) && out->close());
+    ASSERT_TRUE(testing::writeImage(exr, OIIO::ImageSpec(2, 2, 3, OIIO::TypeDesc::FLOAT), texels));
     EXPECT_EQ(inputError(exr), "m.mtl:4: texture " + exr + ": texel (0, 1) is NaN or infinite");
   }
   std::filesystem::remove_all(dir);
@@ -59,9 +77,7 @@ TEST(TextureAttack, TwoChannelsAreGreyAndAlphaOrRefused) {
     OIIO::ImageSpec spec(2, 2, 2, OIIO::TypeDesc::FLOAT);
     spec.channelnames = names;
     spec.alpha_channel = alpha;
-    auto out = OIIO::ImageOutput::create(exr);
-    ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, texels) &&
-                out->close());
+    ASSERT_TRUE(testing::writeImage(exr, spec, texels));
   };
   write({"R", "G"}, -1);
   EXPECT_EQ(inputError(exr), "m.mtl:4: texture " + exr +
@@ -85,9 +101,7 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
   std::filesystem::create_directories(dir);
   const std::string png = dir + "/t.png";
   std::vector<uint8_t> texels(64 * 32 * 3, 200);
-  auto out = OIIO::ImageOutput::create(png);
-  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(64, 32, 3, OIIO::TypeDesc::UINT8)) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_TRUE(testing::writeImage8(png, 64, 32, 3, texels.data()));
   const uint64_t one = textureBytes(64, 32);
   EXPECT_EQ(one, (64 * 32 + 32 * 16 + 16 * 8 + 8 * 4 + 4 * 2 + 2 * 1 + 1 * 1) * 12u);
   // Another file of the same image: one file named twice is read (and charged) once.
@@ -131,19 +145,7 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
 TEST(TextureAttack, AVolumeIsRefusedNotReadPastItsTexels) {
   const testing::ScratchDir dir("svodag-texvol");
   const std::string dds = dir.file("t.dds");
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  const uint32_t width = 4, height = 4, depth = 64;
-  u32(bytes, 124);                                  // header size
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | 0x800000);  // caps, height, width, pixel format, depth
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, depth), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
-  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200000), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height * depth; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  const std::string bytes = ddsOf(4, 4, 64, 0x200000, 64);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a volume of 4 x 4 x 64 texels is not a texture this reader "
@@ -158,9 +160,7 @@ TEST(TextureAttack, AlphaDoesNotDarkenTheColour) {
   const uint8_t texels[2 * 1 * 4] = {255, 0, 0, 0, 0, 255, 0, 128};  // red, alpha 0; green, 1/2
   OIIO::ImageSpec spec(2, 1, 4, OIIO::TypeDesc::UINT8);
   spec.attribute("oiio:UnassociatedAlpha", 1);  // the values as given, as exporters write them
-  auto out = OIIO::ImageOutput::create(png);
-  ASSERT_TRUE(out && out->open(png, spec) && out->write_image(OIIO::TypeDesc::UINT8, texels) &&
-              out->close());
+  ASSERT_TRUE(testing::writeImage(png, spec, texels));
   const std::vector<Texture> t = readTextures({TextureRef{png, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
   ASSERT_EQ(t.size(), 1u);
   EXPECT_EQ(t[0].sample(0.25, 0.5, 0), (LinearRgb{1, 0, 0}));
@@ -174,9 +174,7 @@ TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
   const std::string jpg = dir.file("t.jpg");
   std::vector<uint8_t> texels(64 * 64 * 3);
   for (size_t i = 0; i < texels.size(); ++i) texels[i] = uint8_t(i * 7919 % 251);  // no run
-  auto out = OIIO::ImageOutput::create(jpg);
-  ASSERT_TRUE(out && out->open(jpg, OIIO::ImageSpec(64, 64, 3, OIIO::TypeDesc::UINT8)) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_TRUE(testing::writeImage8(jpg, 64, 64, 3, texels.data()));
   ASSERT_EQ(readTextures({TextureRef{jpg, "m.mtl:4"}}, SVODAG_TEXTURE_READER).size(), 1u);
   std::filesystem::resize_file(jpg, std::filesystem::file_size(jpg) / 2);
   EXPECT_EQ(inputError(jpg), "m.mtl:4: texture " + jpg +
@@ -188,19 +186,7 @@ TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
 TEST(TextureAttack, ACubeMapOrAFileOfSeveralImagesIsRefused) {
   const testing::ScratchDir dir("svodag-texcube");
   const std::string dds = dir.file("t.dds");
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  const uint32_t width = 4, height = 4;
-  u32(bytes, 124);                       // header size
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000);  // caps, height, width, pixel format
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, 0), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
-  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200 | 0xfc00), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height * 6; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  const std::string bytes = ddsOf(4, 4, 0, 0x200 | 0xfc00, 6);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a cube map (six faces of an environment) is not a texture "
@@ -220,9 +206,7 @@ TEST(TextureAttack, ACubeMapOrAFileOfSeveralImagesIsRefused) {
                                  "image");
   // The same page alone is a texture.
   const std::string one = dir.file("one.tif");
-  out = OIIO::ImageOutput::create(one);
-  ASSERT_TRUE(out && out->open(one, specs[0]) && out->write_image(OIIO::TypeDesc::UINT8, page) &&
-              out->close());
+  ASSERT_TRUE(testing::writeImage(one, specs[0], page));
   EXPECT_EQ(inputError(one), "no error");
 }
 
@@ -235,9 +219,7 @@ TEST(TextureAttack, AnErrorOfSeveralLinesIsOneLine) {
   for (size_t i = 0; i < texels.size(); ++i) texels[i] = uint8_t(i * 7919 % 251);
   OIIO::ImageSpec spec(64, 64, 3, OIIO::TypeDesc::UINT8);
   spec.attribute("tiff:RowsPerStrip", 8);
-  auto out = OIIO::ImageOutput::create(tif);
-  ASSERT_TRUE(out && out->open(tif, spec) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_TRUE(testing::writeImage(tif, spec, texels.data()));
   std::filesystem::resize_file(tif, std::filesystem::file_size(tif) / 2);
   const std::string error = inputError(tif);
   EXPECT_EQ(error.find('\n'), std::string::npos) << error;
@@ -272,9 +254,7 @@ TEST(Texture, RefsOfOneImageShareItsTexelsUnderTheirOwnWraps) {
   const testing::ScratchDir dir("svodag-texshare");
   const std::string png = dir.file("t.png");
   const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
-  auto out = OIIO::ImageOutput::create(png);
-  ASSERT_TRUE(out && out->open(png, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close());
+  ASSERT_TRUE(testing::writeImage8(png, 2, 1, 3, texels));
   TextureRef first{png, "m.mtl:4"}, second{png, "m.mtl:9"};
   second.wrapU = WrapMode::Clamp;
   const std::vector<Texture> read =

@@ -107,43 +107,31 @@ alive
 stop_server
 
 # --- svodag render: the same rewrite after validation is an I/O error ---------
+# rewritten_under_render NAME WHAT [RENDER ARGS...]: `svodag render` of
+# $work/NAME.svdag held after validation, the file made hostile, then let go:
+# exit 5 naming the file, no picture
+rewritten_under_render() {
+  local name=$1 what=$2
+  shift 2
+  rm -f "$work/$name.png"
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/$name.svdag" -o "$work/$name.png" --width 64 --height 64 "$@" 2>"$work/render.err" &
+  local cli=$!
+  wait_stopped "$cli"
+  hostile "$work/$name.svdag"
+  kill -CONT "$cli"
+  local rc=0
+  wait "$cli" || rc=$?
+  [ "$rc" = 5 ] || fail "svodag render of $what rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
+  grep -q "$name.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
+  [ ! -e "$work/$name.png" ] || fail "a picture was written from $what changed under it"
+}
 cp "$root/keep.svdag" "$work/cli.svdag"
-SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/cli.svdag" -o "$work/cli.png" --width 64 --height 64 2>"$work/render.err" &
-cli=$!
-wait_stopped "$cli"
-hostile "$work/cli.svdag"
-kill -CONT "$cli"
-rc=0
-wait "$cli" || rc=$?
-[ "$rc" = 5 ] || fail "svodag render of a DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
-grep -q "cli.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
-[ ! -e "$work/cli.png" ] || fail "a picture was written from a changed DAG"
-
-# --- the same under --layout tracing: its copy walks the rewritten DAG -------------
-# (the copy and its slabs read every reference unchecked: a segmentation fault)
-rm -f "$work/cli.png"
+rewritten_under_render cli "a DAG"
+# the tracing layout's copy and its slabs walk the rewritten DAG too (they read every
+# reference unchecked: a segmentation fault)
 cp "$root/keep.svdag" "$work/cli.svdag"
-SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/cli.svdag" -o "$work/cli.png" --width 64 --height 64 --layout tracing 2>"$work/render.err" &
-cli=$!
-wait_stopped "$cli"
-hostile "$work/cli.svdag"
-kill -CONT "$cli"
-rc=0
-wait "$cli" || rc=$?
-[ "$rc" = 5 ] || fail "svodag render --layout tracing of a DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
-grep -q "cli.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
-[ ! -e "$work/cli.png" ] || fail "a picture was written from a changed DAG (tracing layout)"
-
-# --- the same with colour: the colour lookups walk the rewritten DAG too -------
+rewritten_under_render cli "a DAG (--layout tracing)" --layout tracing
+# with colour: the colour lookups walk the rewritten DAG too
 "$svodag" build "$(dirname "$0")/data/avocado_lite.ply" -o "$work/colour.svdag" --depth 6 >/dev/null
-SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" render "$work/colour.svdag" -o "$work/colour.png" --width 64 --height 64 2>"$work/render.err" &
-cli=$!
-wait_stopped "$cli"
-hostile "$work/colour.svdag"
-kill -CONT "$cli"
-rc=0
-wait "$cli" || rc=$?
-[ "$rc" = 5 ] || fail "svodag render of a coloured DAG rewritten under it exited $rc, expected 5: $(cat "$work/render.err")"
-grep -q "colour.svdag: the file changed or shrank while being read" "$work/render.err" || fail "its message: $(cat "$work/render.err")"
-[ ! -e "$work/colour.png" ] || fail "a picture was written from a changed coloured DAG"
+rewritten_under_render colour "a coloured DAG"
 echo "$test_name: ok"
