@@ -1,4 +1,5 @@
 add_library(svodag_core
+  child_limits.cpp
   crash_point.cpp
   error.cpp
   interrupter.cpp

@@ -24,6 +24,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "core/child_limits.h"
 #include "core/crash_point.h"
 #include "core/error.h"
 #include "formats/file_io.h"
@@ -233,23 +234,16 @@ constexpr uint32_t kLongestText = 1 << 16;
 // voxels: each 10 times and more what it takes (a 258 MB grid is read in
 // 0.7 s, 64 Mi voxels imported in 6.8 s).
 constexpr uint64_t kDefaultCpuFloorSeconds = 60;
-constexpr uint64_t kFileBytesPerCpuSecond = uint64_t{4} << 20;
-constexpr uint64_t kMemoryBytesPerCpuSecond = uint64_t{16} << 20;
 constexpr uint64_t kVoxelsPerCpuSecond = uint64_t{1} << 20;
 
 // The floor: SVODAG_VDB_CPU_SECONDS when set (tests use 1), else 60 s.
 uint64_t cpuFloorSeconds() {
-  const char* text = std::getenv("SVODAG_VDB_CPU_SECONDS");
-  if (!text || !*text) return kDefaultCpuFloorSeconds;
-  char* end = nullptr;
-  const unsigned long long seconds = std::strtoull(text, &end, 10);
-  return *end == 0 && seconds > 0 ? seconds : kDefaultCpuFloorSeconds;
+  return svodag::cpuFloorSeconds("SVODAG_VDB_CPU_SECONDS", kDefaultCpuFloorSeconds);
 }
 
 // CPU seconds the reader may take for a file of `fileBytes` under `memoryLimit`.
 uint64_t readCpuSeconds(uint64_t fileBytes, uint64_t memoryLimit) {
-  return cpuFloorSeconds() + fileBytes / kFileBytesPerCpuSecond +
-         memoryLimit / kMemoryBytesPerCpuSecond;
+  return readerCpuSeconds(cpuFloorSeconds(), fileBytes, memoryLimit);
 }
 
 // CPU seconds (user and system) this process has used, rounded up.
@@ -257,12 +251,6 @@ uint64_t cpuSecondsUsed() {
   struct rusage usage {};
   ::getrusage(RUSAGE_SELF, &usage);
   return uint64_t(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) + 1;
-}
-
-// From here on SIGXCPU ends the process past `seconds` of CPU in all.
-void limitCpuSeconds(uint64_t seconds) {
-  const struct rlimit cpu { rlim_t(seconds), RLIM_INFINITY };
-  ::setrlimit(RLIMIT_CPU, &cpu);
 }
 
 std::string corrupt(const std::string& path, const std::string& why) {
@@ -711,14 +699,8 @@ uint64_t mappedBytes() {
   // One thread: a forked child has none of the parent's worker threads.
   tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
   // A corrupt size fails an allocation here instead of growing past the limit.
-  const rlim_t limit = rlim_t(mappedBytes() + memoryLimit);
-  const struct rlimit addressSpace { limit, limit };
-  ::setrlimit(RLIMIT_AS, &addressSpace);
-  // A loop ends at SIGXCPU (not ignored, whatever the parent does), without a core file.
-  ::signal(SIGXCPU, SIG_DFL);
-  const struct rlimit noCore { 0, 0 };
-  ::setrlimit(RLIMIT_CORE, &noCore);
-  limitCpuSeconds(cpuSeconds);
+  // A loop ends at SIGXCPU, without a core file.
+  limitChild(mappedBytes() + memoryLimit, cpuSeconds);
   PipeWriter out(fd);
   int kind = 0;
   int systemError = 0;
@@ -744,19 +726,6 @@ uint64_t mappedBytes() {
   out.value(int32_t(systemError));
   out.text(message);
   ::_exit(0);
-}
-
-std::string describeEnd(int status, uint64_t cpuSeconds) {
-  if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXCPU)
-    return "the reader ran past its CPU time limit of " + std::to_string(cpuSeconds) +
-           " s to read it (more for its voxels): a loop in a corrupt file";
-  if (WIFSIGNALED(status)) {
-    const int signal = WTERMSIG(status);
-    const char* name = sigabbrev_np(signal);
-    return std::string("the reader was killed by signal ") + std::to_string(signal) +
-           (name ? std::string(" (SIG") + name + ")" : "");
-  }
-  return "the reader stopped early with exit status " + std::to_string(WEXITSTATUS(status));
 }
 
 // A grid's name is the file's bytes, and goes into the DAG's JSON metadata:
@@ -899,7 +868,8 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   const bool exitedWell = WIFEXITED(status) && WEXITSTATUS(status) == 0;
   if (!done || !exitedWell || !fault.empty())
     throw Error(ErrorKind::Input,
-                corrupt(path, !exitedWell ? describeEnd(status, cpuSeconds)
+                corrupt(path, !exitedWell ? describeChildEnd(status, cpuSeconds,
+                                                             " to read it (more for its voxels)")
                                           : "the reader's output broke off: " + fault));
   if (coloured) {
     out.colourGridName = validUtf8(out.colourGridName);

@@ -1,0 +1,56 @@
+#include "core/child_limits.h"
+
+#include <sys/resource.h>
+#include <sys/wait.h>
+
+#include <csignal>
+#include <cstdlib>
+#include <cstring>
+
+namespace svodag {
+
+namespace {
+constexpr uint64_t kFileBytesPerCpuSecond = uint64_t{4} << 20;
+constexpr uint64_t kMemoryBytesPerCpuSecond = uint64_t{16} << 20;
+}  // namespace
+
+uint64_t cpuFloorSeconds(const char* variable, uint64_t fallback) {
+  const char* text = std::getenv(variable);
+  if (!text || !*text) return fallback;
+  char* end = nullptr;
+  const unsigned long long seconds = std::strtoull(text, &end, 10);
+  return *end == 0 && seconds > 0 ? seconds : fallback;
+}
+
+uint64_t readerCpuSeconds(uint64_t floorSeconds, uint64_t fileBytes, uint64_t memoryBytes) {
+  return floorSeconds + fileBytes / kFileBytesPerCpuSecond + memoryBytes / kMemoryBytesPerCpuSecond;
+}
+
+void limitCpuSeconds(uint64_t seconds) {
+  const struct rlimit cpu { rlim_t(seconds), RLIM_INFINITY };
+  ::setrlimit(RLIMIT_CPU, &cpu);
+}
+
+void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
+  const struct rlimit addressSpace { rlim_t(addressSpaceBytes), rlim_t(addressSpaceBytes) };
+  ::setrlimit(RLIMIT_AS, &addressSpace);
+  ::signal(SIGXCPU, SIG_DFL);
+  const struct rlimit noCore { 0, 0 };
+  ::setrlimit(RLIMIT_CORE, &noCore);
+  limitCpuSeconds(cpuSeconds);
+}
+
+std::string describeChildEnd(int status, uint64_t cpuSeconds, const std::string& cpuWhat) {
+  if (WIFSIGNALED(status) && WTERMSIG(status) == SIGXCPU)
+    return "the reader ran past its CPU time limit of " + std::to_string(cpuSeconds) + " s" +
+           cpuWhat + ": a loop in a corrupt file";
+  if (WIFSIGNALED(status)) {
+    const int signal = WTERMSIG(status);
+    const char* name = sigabbrev_np(signal);
+    return std::string("the reader was killed by signal ") + std::to_string(signal) +
+           (name ? std::string(" (SIG") + name + ")" : "");
+  }
+  return "the reader stopped early with exit status " + std::to_string(WEXITSTATUS(status));
+}
+
+}  // namespace svodag

@@ -1,0 +1,31 @@
+// The bounds of a child process that reads a file nobody vouches for (an OpenVDB grid, a
+// texture image): a library's parser may allocate what a corrupt size says, loop, or crash;
+// in a child, each is that file's error and the build goes on.
+#pragma once
+#include <cstdint>
+#include <string>
+
+namespace svodag {
+
+// The CPU floor of a reader: the environment variable `variable` when it is a whole number
+// above 0 (tests use 1), else `fallback`.
+uint64_t cpuFloorSeconds(const char* variable, uint64_t fallback);
+
+// CPU seconds a reader may take: `floorSeconds` plus 1 s per 4 MiB of the file and per 16 MiB
+// of the memory it may fill, each 10 times and more what a reader takes (docs/robustness.md).
+uint64_t readerCpuSeconds(uint64_t floorSeconds, uint64_t fileBytes, uint64_t memoryBytes);
+
+// In a child, between fork and its work (or exec): at most `addressSpaceBytes` of address
+// space (a corrupt size fails an allocation instead of growing past it), SIGXCPU (not ignored,
+// whatever the parent does) past `cpuSeconds` of CPU, no core file. Async-signal-safe.
+void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds);
+
+// From here on SIGXCPU ends the process past `seconds` of CPU in all.
+void limitCpuSeconds(uint64_t seconds);
+
+// How a reader child that did not exit 0 ended, in words: "the reader ran past its CPU time
+// limit of N s<cpuWhat>: a loop in a corrupt file", "the reader was killed by signal 11
+// (SIGSEGV)", "the reader stopped early with exit status 3".
+std::string describeChildEnd(int status, uint64_t cpuSeconds, const std::string& cpuWhat);
+
+}  // namespace svodag
