@@ -29,6 +29,55 @@ int fail(char* error, size_t errorSize, const std::string& message) {
   return 1;
 }
 
+// The formats a texture may be in, told by the file's first bytes: OpenImageIO's own choice
+// tries every reader it has on a file whose name tells it nothing (the /proc/self/fd path the
+// module is given), each reader's probe opening the file: a Photoshop file hung for ever
+// (its thumbnail read through the image cache while the probe held OpenImageIO's lock), and
+// the probes run parsers a texture never needs (FFmpeg, camera raw, DICOM, ...). PNG, JPEG,
+// TIFF and OpenEXR are decoded by their own well-kept libraries (libpng, libjpeg-turbo,
+// libtiff, OpenEXR); TGA, BMP and DDS are OpenImageIO's own small readers, kept because mesh
+// textures are often in them (game assets; docs/colour.md, "Texture formats").
+struct Format {
+  const char* name;   // OpenImageIO's
+  const char* magic;  // the file's first bytes
+  size_t magicSize;
+};
+constexpr Format kFormats[] = {
+    {"png", "\x89PNG\r\n\x1a\n", 8},
+    {"jpeg", "\xff\xd8\xff", 3},
+    {"tiff", "II*\0", 4},
+    {"tiff", "MM\0*", 4},
+    {"tiff", "II+\0", 4},
+    {"tiff", "MM\0+", 4},  // BigTIFF
+    {"openexr", "v/1\x01", 4},
+    {"bmp", "BM", 2},
+    {"dds", "DDS ", 4},
+};
+
+// TGA has no magic: its header's colour map type (0 or 1), image type (colour mapped, true
+// colour or grey, raw or run-length) and bits per texel (8, 15, 16, 24 or 32) are checked.
+bool looksLikeTga(const unsigned char* head, size_t n) {
+  if (n < 18) return false;
+  const unsigned type = head[2], bits = head[16];
+  return head[1] <= 1 &&
+         (type == 1 || type == 2 || type == 3 || type == 9 || type == 10 || type == 11) &&
+         (bits == 8 || bits == 15 || bits == 16 || bits == 24 || bits == 32);
+}
+
+// OpenImageIO's name of the file's format, or "" when it is none of those above.
+std::string formatOf(const char* path) {
+  unsigned char head[18] = {};
+  size_t n = 0;
+  if (FILE* f = std::fopen(path, "rb")) {
+    n = std::fread(head, 1, sizeof head, f);
+    std::fclose(f);
+  }
+  for (const Format& format : kFormats)
+    if (n >= format.magicSize && std::memcmp(head, format.magic, format.magicSize) == 0)
+      return format.name;
+  return looksLikeTga(head, n) ? "targa" : "";
+}
+
 }  // namespace
 
 extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
@@ -39,8 +88,18 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
   // alpha by default, and alpha is no part of a texture's colour (a transparent red was black).
   OIIO::ImageSpec config;
   config.attribute("oiio:UnassociatedAlpha", 1);
-  auto in = OIIO::ImageInput::open(path, &config);
-  if (!in) return fail(error, errorSize, OIIO::geterror());
+  const std::string format = formatOf(path);
+  if (format.empty())
+    return fail(error, errorSize,
+                "not an image of a format this reader takes (PNG, JPEG, TIFF, OpenEXR, TGA, BMP "
+                "or DDS, told by its first bytes)");
+  // The reader of that format alone, never the others' probes.
+  auto in = OIIO::ImageInput::create(format, false, &config);
+  OIIO::ImageSpec opened;
+  if (!in || !in->open(path, opened, config)) {
+    const std::string why = in ? in->geterror() : OIIO::geterror();
+    return fail(error, errorSize, why.empty() ? "not a readable " + format + " file" : why);
+  }
   const OIIO::ImageSpec& spec = in->spec();
   const int channels = spec.nchannels;
   // A volume (a DDS volume texture, an OpenVDB grid) has `depth` slices that read_image writes

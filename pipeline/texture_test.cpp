@@ -248,6 +248,47 @@ TEST(TextureAttack, AnErrorOfSeveralLinesIsOneLine) {
 // One image named with several wrap modes (glTF samplers, or one map_Kd file in two
 // materials): its texels are held once and charged once, each texture sampling with its own
 // wraps. They were copied and charged per wrap mode: two fitted a budget of one no longer.
+// The format is told by the file's first bytes from a short list (docs/colour.md, "Texture
+// formats"): OpenImageIO's own choice ran every reader's probe on a file whose name tells
+// nothing (a Photoshop file with a thumbnail hung for ever in the probe) and read formats no
+// texture needs. A PNM or an SGI image OpenImageIO reads is refused, naming the line; a PNG,
+// a TGA (no magic: told by its header) and an OpenEXR still read.
+TEST(TextureAttack, OnlyTheListedFormatsAreReadToldByTheirFirstBytes) {
+  const testing::ScratchDir dir("svodag-texformats");
+  const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
+  const std::string refusal =
+      ": not an image of a format this reader takes (PNG, JPEG, TIFF, OpenEXR, TGA, BMP or DDS, "
+      "told by its first bytes)";
+  for (const char* name : {"t.ppm", "t.sgi", "t.png", "t.tga", "t.exr"}) {
+    const std::string path = dir.file(name);
+    auto out = OIIO::ImageOutput::create(path);
+    ASSERT_TRUE(out && out->open(path, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
+                out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close())
+        << name;
+    // Under a name that tells nothing, as an upload may have it.
+    const std::string bare = dir.file(std::string(name) + ".bin");
+    std::filesystem::rename(path, bare);
+    const bool listed = std::string(name) == "t.png" || std::string(name) == "t.tga" ||
+                        std::string(name) == "t.exr";
+    if (listed) {
+      const std::vector<Texture> t =
+          readTextures({TextureRef{bare, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+      ASSERT_EQ(t.size(), 1u) << name;
+      EXPECT_EQ(t[0].sample(0.25, 0.5, 0), (LinearRgb{1, 0, 0})) << name;
+      EXPECT_EQ(t[0].sample(0.75, 0.5, 0), (LinearRgb{0, 0, 1})) << name;
+    } else {
+      EXPECT_EQ(inputError(bare), "m.mtl:4: texture " + bare + refusal) << name;
+    }
+  }
+  // Bytes of no format at all, and an empty file.
+  const std::string text = dir.file("t.txt");
+  std::ofstream(text) << "newmtl not an image\n";
+  EXPECT_EQ(inputError(text), "m.mtl:4: texture " + text + refusal);
+  const std::string empty = dir.file("empty.png");
+  std::ofstream(empty).close();
+  EXPECT_EQ(inputError(empty), "m.mtl:4: texture " + empty + refusal);
+}
+
 TEST(Texture, RefsOfOneImageShareItsTexelsUnderTheirOwnWraps) {
   const std::vector<float> redBlue = {1, 0, 0, 0, 0, 1};  // 2 x 1 texels, linear
   TextureRef repeat{"m.glb", "m.glb: texture 0 (image 0)"};
