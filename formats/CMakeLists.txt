@@ -54,3 +54,10 @@ add_library(svodag_texture_reader MODULE texture_reader.cpp)
 target_include_directories(svodag_texture_reader PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(svodag_texture_reader PRIVATE OpenImageIO::OpenImageIO)
 set_target_properties(svodag_texture_reader PROPERTIES PREFIX "lib" LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/apps)
+# It runs in a process of its own, bounded in memory and CPU time, started by readTextures
+# from beside the module (core/child_limits.h): a decoder's crash or loop is the image's error.
+add_executable(svodag-texture-reader texture_reader_main.cpp)
+target_include_directories(svodag-texture-reader PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(svodag-texture-reader PRIVATE svodag::core ${CMAKE_DL_LIBS})
+set_target_properties(svodag-texture-reader PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/apps)
+add_dependencies(svodag_texture_reader svodag-texture-reader)

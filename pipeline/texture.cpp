@@ -1,19 +1,26 @@
 #include "pipeline/texture.h"
 
-#include <dlfcn.h>
+#include <fcntl.h>
+#include <sys/socket.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <limits.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cstring>
 #include <cmath>
 #include <filesystem>
 #include <map>
-#include <mutex>
+#include <optional>
 
+#include "core/child_limits.h"
 #include "core/cpu_features.h"
 #include "core/error.h"
 #include "formats/mesh/side_files.h"
-#include "formats/texture_reader.h"
 
 namespace svodag {
 
@@ -123,26 +130,169 @@ std::string defaultTextureReaderPath() {
 
 namespace {
 
-struct ReaderModule {
-  decltype(&svodag_read_texture_v2) read = nullptr;
-  decltype(&svodag_free_texture_v1) free = nullptr;
+// The CPU floor of an image in the reader process (core/child_limits.h adds to it by the file's
+// size and the memory it may fill; its wall time is four times that), and the process's address
+// space before any texel: OpenImageIO and what it loads map about 600 MiB
+// (`svodag-texture-reader` reading a 1 x 1 PNG: VmPeak).
+// SVODAG_TEXTURE_CPU_SECONDS sets the floor (tests use 1).
+constexpr uint64_t kReaderCpuFloorSeconds = 60;
+// Four times the CPU: a machine shared by other work gives a reader a share of a core; a
+// reader that waits for ever (a Photoshop file's thumbnail waited for a lock the probe held)
+// is ended by it, never a build or a service's job that hangs.
+constexpr uint64_t kReaderWallPerCpuSecond = 4;
+constexpr uint64_t kReaderBaseBytes = uint64_t{1} << 30;
+
+// An image's answer from the reader process.
+struct Decoded {
+  int32_t result = 1;  // 0: decoded, 1: an error, 2: past the budget
+  std::string error;
+  int32_t width = 0, height = 0, encodedSrgb = 0;
+  std::vector<float> rgb;
 };
 
-// Loaded once per path and kept: OpenImageIO's libraries do not unload cleanly.
-ReaderModule loadReader(const std::string& path) {
-  static std::mutex mutex;
-  std::lock_guard lock(mutex);
-  void* handle = ::dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
-  if (!handle)
-    throw Error(ErrorKind::Usage, path + ": cannot load the texture reader (" +
-                                      std::string(::dlerror()) +
-                                      "); `ninja -C build svodag` builds it beside svodag");
-  ReaderModule m;
-  m.read = reinterpret_cast<decltype(m.read)>(::dlsym(handle, "svodag_read_texture_v2"));
-  m.free = reinterpret_cast<decltype(m.free)>(::dlsym(handle, "svodag_free_texture_v1"));
-  if (!m.read || !m.free)
-    throw Error(ErrorKind::Usage, path + ": not a svodag texture reader (a function is missing)");
-  return m;
+// False at the end of the stream before all n bytes came.
+bool readFully(int fd, void* data, size_t n) {
+  char* p = static_cast<char*>(data);
+  while (n > 0) {
+    const ssize_t r = ::read(fd, p, n);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) return false;
+    p += r, n -= size_t(r);
+  }
+  return true;
+}
+
+// The reader module run in a process of its own (formats/texture_reader_main.cpp), started
+// bounded in memory: its libraries, then twice the `budgetBytes` the textures may take (a
+// decoder's copy beside its texels). A decoder that crashes, loops or allocates what a corrupt
+// header says (an OpenEXR attribute "of 2 GiB": 2.1 GB resident in the build before the
+// image's size was known) ends that process, and the texture is an error naming it; its
+// answers are checked. One process reads every image of a build, handed over by descriptor.
+class ReaderProcess {
+ public:
+  ReaderProcess(const std::string& readerPath, uint64_t budgetBytes)
+      : helper_(
+            (std::filesystem::path(readerPath).parent_path() / "svodag-texture-reader").string()) {
+    int pair[2];
+    if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, pair) != 0)
+      throwIoError(helper_, "cannot start the texture reader (socketpair)", errno);
+    const uint64_t addressSpace = kReaderBaseBytes + 2 * std::min(budgetBytes, uint64_t{1} << 60);
+    char* const argv[] = {const_cast<char*>(helper_.c_str()), const_cast<char*>(readerPath.c_str()),
+                          nullptr};
+    pid_ = ::fork();
+    if (pid_ < 0) {
+      const int err = errno;
+      ::close(pair[0]), ::close(pair[1]);
+      throwIoError(helper_, "cannot start the texture reader (fork)", err);
+    }
+    if (pid_ == 0) {  // async-signal-safe calls only, up to the exec
+      if (::dup2(pair[1], 0) < 0) ::_exit(127);
+      limitChild(addressSpace, kReaderCpuFloorSeconds);
+      ::execv(helper_.c_str(), argv);
+      ::_exit(127);
+    }
+    ::close(pair[1]);
+    socket_ = pair[0];
+  }
+  ReaderProcess(const ReaderProcess&) = delete;
+  ReaderProcess& operator=(const ReaderProcess&) = delete;
+  ~ReaderProcess() {
+    ::close(socket_);
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      while (::waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
+      }
+    }
+  }
+
+  // The image open as `fd`, at most `maxBytes` of texels with their pyramid; `where` names it.
+  Decoded decode(int fd, uint64_t maxBytes, const std::string& where) {
+    struct stat file {};
+    ::fstat(fd, &file);
+    // The memory it may fill: the texels left of the budget, at most the largest texture's.
+    const uint64_t cpuSeconds =
+        readerCpuSeconds(cpuFloorSeconds("SVODAG_TEXTURE_CPU_SECONDS", kReaderCpuFloorSeconds),
+                         uint64_t(std::max<off_t>(file.st_size, 0)),
+                         std::min(maxBytes, textureBytes(kMaxTextureTexels, 1)));
+    uint64_t request[3] = {maxBytes, cpuSeconds, kReaderWallPerCpuSecond * cpuSeconds};
+    char control[CMSG_SPACE(sizeof(int))] = {};
+    struct iovec io {
+      request, sizeof request
+    };
+    struct msghdr message {};
+    message.msg_iov = &io, message.msg_iovlen = 1;
+    message.msg_control = control, message.msg_controllen = sizeof control;
+    struct cmsghdr* c = CMSG_FIRSTHDR(&message);
+    c->cmsg_level = SOL_SOCKET, c->cmsg_type = SCM_RIGHTS, c->cmsg_len = CMSG_LEN(sizeof(int));
+    std::memcpy(CMSG_DATA(c), &fd, sizeof fd);
+    ssize_t sent;
+    while ((sent = ::sendmsg(socket_, &message, MSG_NOSIGNAL)) < 0 && errno == EINTR) {
+    }
+    Decoded d;
+    bool complete = false;
+    std::string fault;
+    if (sent == ssize_t(sizeof request) && readFully(socket_, &d.result, sizeof d.result)) {
+      if (d.result == 0) {
+        int32_t size[3] = {};
+        if (readFully(socket_, size, sizeof size)) {
+          d.width = size[0], d.height = size[1], d.encodedSrgb = size[2];
+          if (!isTextureSize(d.width, d.height) || textureBytes(d.width, d.height) > maxBytes ||
+              (d.encodedSrgb != 0 && d.encodedSrgb != 1)) {
+            fault = "an image of " + std::to_string(d.width) + " x " + std::to_string(d.height) +
+                    " texels, which it was not to send";
+          } else {
+            d.rgb.resize(size_t(d.width) * size_t(d.height) * 3);
+            complete = readFully(socket_, d.rgb.data(), d.rgb.size() * sizeof(float));
+            for (float value : d.rgb)
+              if (!(value >= 0 && value <= 1)) fault = "a value outside [0, 1]";
+          }
+        }
+      } else if (d.result == 1 || d.result == 2) {
+        uint32_t n = 0;
+        if (readFully(socket_, &n, sizeof n) && n <= 4096) {
+          d.error.resize(n);
+          complete = readFully(socket_, d.error.data(), n);
+        }
+      }
+    }
+    if (complete && fault.empty()) return d;
+    // The process is no use after this image: it ended, or broke its own rules.
+    ::kill(pid_, SIGKILL);
+    int status = 0;
+    while (::waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
+    }
+    pid_ = -1;
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
+      throw Error(ErrorKind::Usage, helper_ +
+                                        ": cannot start the texture reader; `ninja -C build "
+                                        "svodag` builds it beside svodag");
+    if (!fault.empty()) throw Error(ErrorKind::Input, where + ": the texture reader sent " + fault);
+    const bool alarmed = WIFSIGNALED(status) && WTERMSIG(status) == SIGALRM;
+    throw Error(ErrorKind::Input,
+                where + ": " +
+                    (alarmed ? "the reader ran past its wall time limit of " +
+                                   std::to_string(kReaderWallPerCpuSecond * cpuSeconds) +
+                                   " s to read it: it waited for ever"
+                             : describeChildEnd(status, cpuSeconds, " to read it")));
+  }
+
+ private:
+  std::string helper_;
+  pid_t pid_ = -1;
+  int socket_ = -1;
+};
+
+// `reason` with each name of a descriptor's /proc path (OpenImageIO's messages name the file
+// it was given) replaced by `path`.
+std::string namingTheFile(std::string reason, const std::string& path) {
+  const std::string proc = "/proc/self/fd/";
+  for (size_t at = reason.find(proc); at != std::string::npos; at = reason.find(proc, at)) {
+    size_t end = at + proc.size();
+    while (end < reason.size() && std::isdigit(static_cast<unsigned char>(reason[end]))) ++end;
+    reason.replace(at, end - at, path);
+    at += path.size();
+  }
+  return reason;
 }
 
 }  // namespace
@@ -153,8 +303,12 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
   std::vector<Texture> textures;
   const bool needsReader =
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
-  const ReaderModule reader = needsReader ? loadReader(readerPath) : ReaderModule{};
-  uint64_t used = 0;  // Texture::bytes() of those read
+  if (needsReader && ::access(readerPath.c_str(), R_OK) != 0)
+    throw Error(ErrorKind::Usage, readerPath + ": cannot load the texture reader (" +
+                                      std::strerror(errno) +
+                                      "); `ninja -C build svodag` builds it beside svodag");
+  uint64_t used = 0;                     // Texture::bytes() of those read
+  std::optional<ReaderProcess> process;  // started at the first file
   // The texture made first from each image (its decoded texels, or its file): later refs of it
   // share its texels under their own wrap modes, charged nothing more.
   std::map<const void*, size_t> ofDecoded;
@@ -179,26 +333,23 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
       used += textures.back().bytes();
       continue;
     }
-    SvodagTextureImage image{};
-    char error[512] = {};
     const int fd = openSideFile(ref.path, sideFilesUnder, ref.place + ": texture");
-    const std::string opened = "/proc/self/fd/" + std::to_string(fd);
     // What is left of the budget, checked from the file's header before its texels are decoded.
     const uint64_t left = budget.bytes - std::min(used, budget.bytes);
-    const int failed = reader.read(opened.c_str(), left, &image, error, sizeof error);
-    ::close(fd);
-    if (failed == 2)
-      throwTexturePastBudget(ref.place + ": texture " + ref.path, error, used, budget);
-    if (failed != 0) {
-      // OpenImageIO's messages may name the file it was given: the descriptor's /proc path.
-      std::string reason = error;
-      for (size_t at = reason.find(opened); at != std::string::npos;
-           at = reason.find(opened, at + ref.path.size()))
-        reason.replace(at, opened.size(), ref.path);
-      throw Error(ErrorKind::Input, ref.place + ": texture " + ref.path + ": " + reason);
+    const std::string where = ref.place + ": texture " + ref.path;
+    Decoded image;
+    try {
+      if (!process) process.emplace(readerPath, budget.bytes);
+      image = process->decode(fd, left, where);
+    } catch (...) {
+      ::close(fd);
+      throw;
     }
-    std::vector<float> rgb(image.rgb, image.rgb + size_t(image.width) * size_t(image.height) * 3);
-    reader.free(&image);
+    ::close(fd);
+    if (image.result == 2) throwTexturePastBudget(where, image.error, used, budget);
+    if (image.result != 0)
+      throw Error(ErrorKind::Input, where + ": " + namingTheFile(image.error, ref.path));
+    std::vector<float> rgb = std::move(image.rgb);
     if (image.encodedSrgb)
       for (float& c : rgb) c = srgbToLinear(c);
     textures.emplace_back(image.width, image.height, std::move(rgb), ref.wrapU, ref.wrapV);

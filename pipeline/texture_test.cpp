@@ -289,6 +289,92 @@ TEST(TextureAttack, OnlyTheListedFormatsAreReadToldByTheirFirstBytes) {
   EXPECT_EQ(inputError(empty), "m.mtl:4: texture " + empty + refusal);
 }
 
+namespace {
+
+// The process's resident peak since `resetPeakResident` (VmHWM), in bytes.
+uint64_t peakResident() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+bool resetPeakResident() { return bool(std::ofstream("/proc/self/clear_refs") << "5"); }
+
+}  // namespace
+
+// A decoder may allocate what a corrupt header says before the image's size is known: an
+// OpenEXR attribute that says it is 2 GiB long took 2.1 GB resident in the build's own process
+// (a 16 MiB texture budget). The reader runs in a process of its own, bounded in memory by the
+// budget: the allocation fails there, the texture is an error naming its line, and this
+// process does not grow.
+TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
+  const testing::ScratchDir dir("svodag-texbomb");
+  const std::string exr = dir.file("t.exr");
+  OIIO::ImageSpec spec(2, 1, 3, OIIO::TypeDesc::FLOAT);
+  spec.attribute("svodag:pad", "x");
+  const float texels[2 * 3] = {1, 0, 0, 0, 0, 1};
+  auto out = OIIO::ImageOutput::create(exr);
+  ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, texels) &&
+              out->close());
+  std::string bytes;
+  {
+    std::ifstream in(exr, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const std::string attribute("svodag:pad\0string\0\x01\0\0\0", 22);
+  const size_t at = bytes.find(attribute);
+  ASSERT_NE(at, std::string::npos);
+  bytes.replace(at + 18, 4, std::string("\xf0\xff\xff\x7f", 4));  // 2 GiB less 16 bytes
+  std::ofstream(exr, std::ios::binary | std::ios::trunc) << bytes;
+  ASSERT_TRUE(resetPeakResident());
+  const uint64_t before = peakResident();
+  try {
+    readTextures({TextureRef{exr, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+    ADD_FAILURE() << "read";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_EQ(std::string(e.what()).rfind("m.mtl:4: texture " + exr + ": ", 0), 0u) << e.what();
+  }
+  EXPECT_LT(peakResident() - std::min(before, peakResident()), uint64_t{256} << 20);
+}
+
+// OpenImageIO's DDS reader never ends on a colour mask of 0 (a mutation of its own test image
+// ran 23 s of CPU in 30 s, and on): the build hung. In the reader process its CPU time is
+// bounded (the floor set to 1 s here), and the texture is an error naming its line.
+TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
+  const testing::ScratchDir dir("svodag-texloop");
+  const std::string dds = dir.file("t.dds");
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  const uint32_t width = 4, height = 4;
+  u32(bytes, 124);                       // header size
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000);  // caps, height, width, pixel format
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, 0), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0), u32(bytes, 0xff000000);  // B: 0
+  u32(bytes, 0x1000), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  std::ofstream(dds, std::ios::binary) << bytes;
+  ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
+  std::string error = "no error";
+  try {  // a 16 MiB budget: 1 s more of CPU
+    readTextures({TextureRef{dds, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    error = e.what();
+  }
+  ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
+  EXPECT_EQ(error, "m.mtl:4: texture " + dds +
+                       ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
+                       "corrupt file");
+}
+
 TEST(Texture, RefsOfOneImageShareItsTexelsUnderTheirOwnWraps) {
   const std::vector<float> redBlue = {1, 0, 0, 0, 0, 1};  // 2 x 1 texels, linear
   TextureRef repeat{"m.glb", "m.glb: texture 0 (image 0)"};

@@ -15,6 +15,7 @@ RUN bash deploy/install-deps.sh \
  && mkdir -p /out/bin /out/lib \
  && cp build/apps/svodag build/apps/svodag-vdb build/apps/svodag-render build/apps/svodag-serve /out/bin/ \
  && find build -name 'libsvodag_*.so' -exec cp {} /out/lib/ \; \
+ && cp build/apps/svodag-texture-reader /out/lib/ \
  && cp -r build/share /out/share
 
 FROM debian:bookworm-slim
