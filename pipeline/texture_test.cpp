@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -17,6 +18,30 @@
 namespace svodag {
 
 namespace {
+
+// A DDS of width x height 32-bit texels (each "\0\0\xff\xff": red, alpha 1), `slices` deep
+// (a volume above 0), `faces` images of them (six: a cube map, with caps2's cube bits), the
+// blue channel's mask `blueMask` (its usual 0xff; 0 sent OpenImageIO's reader into a loop).
+std::string rgbaDds(uint32_t width, uint32_t height, uint32_t slices, uint32_t faces,
+                    uint32_t blueMask = 0x000000ff) {
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  u32(bytes, 124);                                                 // header size
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | (slices ? 0x800000 : 0));  // caps, height, width, format
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, slices), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, blueMask), u32(bytes, 0xff000000);
+  const bool complex = slices || faces > 1;
+  u32(bytes, 0x1000 | (complex ? 0x8 : 0));
+  u32(bytes, slices ? 0x200000 : faces == 6 ? 0x200 | 0xfc00 : 0);
+  u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height * std::max(slices, 1u) * faces; ++t)
+    bytes += std::string("\0\0\xff\xff", 4);
+  return bytes;
+}
 
 // The Error(Input) of reading `path` as the texture of "m.mtl:4", or "no error".
 std::string inputError(const std::string& path) {
@@ -131,19 +156,7 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
 TEST(TextureAttack, AVolumeIsRefusedNotReadPastItsTexels) {
   const testing::ScratchDir dir("svodag-texvol");
   const std::string dds = dir.file("t.dds");
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  const uint32_t width = 4, height = 4, depth = 64;
-  u32(bytes, 124);                                  // header size
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | 0x800000);  // caps, height, width, pixel format, depth
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, depth), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
-  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200000), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height * depth; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  const std::string bytes = rgbaDds(4, 4, 64, 1);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a volume of 4 x 4 x 64 texels is not a texture this reader "
@@ -188,19 +201,7 @@ TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
 TEST(TextureAttack, ACubeMapOrAFileOfSeveralImagesIsRefused) {
   const testing::ScratchDir dir("svodag-texcube");
   const std::string dds = dir.file("t.dds");
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  const uint32_t width = 4, height = 4;
-  u32(bytes, 124);                       // header size
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000);  // caps, height, width, pixel format
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, 0), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
-  u32(bytes, 0x1000 | 0x8), u32(bytes, 0x200 | 0xfc00), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height * 6; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  const std::string bytes = rgbaDds(4, 4, 0, 6);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a cube map (six faces of an environment) is not a texture "
@@ -346,19 +347,7 @@ TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
 TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
   const testing::ScratchDir dir("svodag-texloop");
   const std::string dds = dir.file("t.dds");
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  const uint32_t width = 4, height = 4;
-  u32(bytes, 124);                       // header size
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000);  // caps, height, width, pixel format
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, 0), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0), u32(bytes, 0xff000000);  // B: 0
-  u32(bytes, 0x1000), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height; ++t) bytes += std::string("\0\0\xff\xff", 4);
+  const std::string bytes = rgbaDds(4, 4, 0, 1, /*blueMask=*/0);
   std::ofstream(dds, std::ios::binary) << bytes;
   ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
   std::string error = "no error";
