@@ -6,6 +6,7 @@
 #include <OpenImageIO/imageio.h>
 
 #include <algorithm>
+#include <new>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -172,6 +173,13 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
   image->encodedSrgb = spec.format.is_floating_point() ? 0 : 1;
   image->rgb = rgb;
   return 0;
+} catch (const std::bad_alloc&) {
+  // The reader process's address space is bounded by the budget (pipeline/texture.cpp): a
+  // decoder that asks for more was told so by a corrupt size (a TIFF tile of 32768 x 32768
+  // over 16 x 16 texels asked for 24 GB).
+  return fail(error, errorSize,
+              "decoding it asks for more memory than the texture reader may take: a corrupt size "
+              "in the file, or an image larger than the textures' budget");
 } catch (const std::exception& e) {
   return fail(error, errorSize, e.what());
 }

@@ -341,6 +341,51 @@ TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
   EXPECT_LT(peakResident() - std::min(before, peakResident()), uint64_t{256} << 20);
 }
 
+// A TIFF's tile size is its header's word: a tile of 32768 x 32768 over 16 x 16 texels made
+// libtiff ask for 24 GB (the build was killed). In the reader process the allocation is refused,
+// and the error says what it was.
+TEST(TextureAttack, ATileLargerThanTheImageIsRefusedItsMemoryBounded) {
+  const testing::ScratchDir dir("svodag-textile");
+  const std::string tif = dir.file("t.tif");
+  OIIO::ImageSpec spec(16, 16, 3, OIIO::TypeDesc::UINT8);
+  spec.tile_width = spec.tile_height = 16;
+  const std::vector<uint8_t> texels(16 * 16 * 3, 200);
+  auto out = OIIO::ImageOutput::create(tif);
+  ASSERT_TRUE(out && out->open(tif, spec) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_EQ(inputError(tif), "no error");
+  std::string bytes;
+  {
+    std::ifstream in(tif, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ASSERT_EQ(bytes.substr(0, 4), std::string("II*\0", 4));
+  auto u16 = [&](size_t at) {
+    return unsigned(uint8_t(bytes[at])) | unsigned(uint8_t(bytes[at + 1])) << 8;
+  };
+  const size_t directory = u16(4) | size_t(u16(6)) << 16;
+  int patched = 0;
+  for (unsigned e = 0; e < u16(directory); ++e) {
+    const size_t entry = directory + 2 + 12 * e;
+    if (u16(entry) != 322 && u16(entry) != 323) continue;            // TileWidth, TileLength
+    bytes[entry + 8] = 0, bytes[entry + 9] = char(0x80), ++patched;  // 32768, short or long
+    if (u16(entry + 2) == 4) bytes[entry + 10] = bytes[entry + 11] = 0;
+  }
+  ASSERT_EQ(patched, 2);
+  std::ofstream(tif, std::ios::binary | std::ios::trunc) << bytes;
+  try {
+    readTextures({TextureRef{tif, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+    ADD_FAILURE() << "read";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_EQ(std::string(e.what()),
+              "m.mtl:4: texture " + tif +
+                  ": decoding it asks for more memory than the texture reader may take: a corrupt "
+                  "size in the file, or an image larger than the textures' budget");
+  }
+}
+
 // OpenImageIO's DDS reader never ends on a colour mask of 0 (a mutation of its own test image
 // ran 23 s of CPU in 30 s, and on): the build hung. In the reader process its CPU time is
 // bounded (the floor set to 1 s here), and the texture is an error naming its line.
