@@ -392,10 +392,11 @@ TEST(ColourBuild, ATextureListCutShortIsRefused) {
 // The textures have their share of --memory: more is refused before any tile.
 TEST(ColourBuild, TexturesOverTheirShareOfMemoryAreRefused) {
   const testing::ScratchDir dir("svodag-colour-build");
-  std::string ppm = "P6\n2048 2048\n255\n";
-  for (int i = 0; i < 2048 * 2048; ++i) ppm += {char(i & 255), char(i >> 11 & 255), char(7)};
-  writeBytes(dir.file("big.ppm"), ppm);
-  writeBytes(dir.file("m.mtl"), "newmtl a\nKd 1 1 1\nmap_Kd big.ppm\n");
+  // A TGA (true colour, 24 bits, rows top first) of 2048 x 2048 texels.
+  std::string tga("\0\0\2\0\0\0\0\0\0\0\0\0\0\x08\0\x08\x18\x20", 18);
+  for (int i = 0; i < 2048 * 2048; ++i) tga += {char(7), char(i >> 11 & 255), char(i & 255)};
+  writeBytes(dir.file("big.tga"), tga);
+  writeBytes(dir.file("m.mtl"), "newmtl a\nKd 1 1 1\nmap_Kd big.tga\n");
   writeBytes(dir.file("m.obj"),
              "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl a\n"
              "f 1/1 2/2 3/3\n");

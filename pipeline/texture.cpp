@@ -131,15 +131,17 @@ std::string defaultTextureReaderPath() {
 namespace {
 
 // The CPU floor of an image in the reader process (core/child_limits.h adds to it by the file's
-// size and the memory it may fill; its wall time is four times that), and the process's address
-// space before any texel: OpenImageIO and what it loads map about 600 MiB
-// (`svodag-texture-reader` reading a 1 x 1 PNG: VmPeak).
+// size and the memory it may fill; its wall time is ten times that), and the process's address
+// space before any texel: OpenImageIO and what it loads map 668 MiB
+// (`svodag-texture-reader` after a 32 x 24 PNG: VmPeak).
 // SVODAG_TEXTURE_CPU_SECONDS sets the floor (tests use 1).
 constexpr uint64_t kReaderCpuFloorSeconds = 60;
-// Four times the CPU: a machine shared by other work gives a reader a share of a core; a
-// reader that waits for ever (a Photoshop file's thumbnail waited for a lock the probe held)
-// is ended by it, never a build or a service's job that hangs.
-constexpr uint64_t kReaderWallPerCpuSecond = 4;
+// Its wall time: ten times its CPU, at least 10 minutes (a machine shared by other work gives
+// a reader a share of a core, and the CPU limit is the one a loop meets); a reader that waits
+// for ever (a Photoshop file's thumbnail waited for a lock the probe held) is ended by it,
+// never a build or a service's job that hangs.
+constexpr uint64_t kReaderWallPerCpuSecond = 10;
+constexpr uint64_t kReaderWallFloorSeconds = 600;
 constexpr uint64_t kReaderBaseBytes = uint64_t{1} << 30;
 
 // An image's answer from the reader process.
@@ -214,7 +216,9 @@ class ReaderProcess {
         readerCpuSeconds(cpuFloorSeconds("SVODAG_TEXTURE_CPU_SECONDS", kReaderCpuFloorSeconds),
                          uint64_t(std::max<off_t>(file.st_size, 0)),
                          std::min(maxBytes, textureBytes(kMaxTextureTexels, 1)));
-    uint64_t request[3] = {maxBytes, cpuSeconds, kReaderWallPerCpuSecond * cpuSeconds};
+    const uint64_t wallSeconds =
+        std::max(kReaderWallFloorSeconds, kReaderWallPerCpuSecond * cpuSeconds);
+    uint64_t request[3] = {maxBytes, cpuSeconds, wallSeconds};
     char control[CMSG_SPACE(sizeof(int))] = {};
     struct iovec io {
       request, sizeof request
@@ -271,8 +275,7 @@ class ReaderProcess {
     throw Error(ErrorKind::Input,
                 where + ": " +
                     (alarmed ? "the reader ran past its wall time limit of " +
-                                   std::to_string(kReaderWallPerCpuSecond * cpuSeconds) +
-                                   " s to read it: it waited for ever"
+                                   std::to_string(wallSeconds) + " s to read it: it waited for ever"
                              : describeChildEnd(status, cpuSeconds, " to read it")));
   }
 
