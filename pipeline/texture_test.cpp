@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -19,6 +20,30 @@ namespace svodag {
 
 namespace {
 
+// A DDS of width x height 32-bit texels (each "\0\0\xff\xff": red, alpha 1), `slices` deep
+// (a volume above 0), `faces` images of them (six: a cube map, with caps2's cube bits), the
+// blue channel's mask `blueMask` (its usual 0xff; 0 sent OpenImageIO's reader into a loop).
+std::string rgbaDds(uint32_t width, uint32_t height, uint32_t slices, uint32_t faces,
+                    uint32_t blueMask = 0x000000ff) {
+  auto u32 = [](std::string& s, uint32_t v) {
+    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
+  };
+  std::string bytes = "DDS ";
+  u32(bytes, 124);                                                 // header size
+  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | (slices ? 0x800000 : 0));  // caps, height, width, format
+  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, slices), u32(bytes, 1);
+  bytes.append(44, '\0');
+  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
+  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, blueMask), u32(bytes, 0xff000000);
+  const bool complex = slices || faces > 1;
+  u32(bytes, 0x1000 | (complex ? 0x8 : 0));
+  u32(bytes, slices ? 0x200000 : faces == 6 ? 0x200 | 0xfc00 : 0);
+  u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
+  for (uint32_t t = 0; t < width * height * std::max(slices, 1u) * faces; ++t)
+    bytes += std::string("\0\0\xff\xff", 4);
+  return bytes;
+}
+
 // The Error(Input) of reading `path` as the texture of "m.mtl:4", or "no error".
 std::string inputError(const std::string& path) {
   try {
@@ -28,25 +53,6 @@ std::string inputError(const std::string& path) {
     return e.what();
   }
   return "no error";
-}
-
-// A DDS of 32-bit RGBA texels, all blue: `depth` slices (a volume, caps2 0x200000) or, with
-// depth 0, `slices` images of one size (a cube map's six faces: caps2 0x200 | 0xfc00).
-std::string ddsOf(uint32_t width, uint32_t height, uint32_t depth, uint32_t caps2,
-                  uint32_t slices) {
-  auto u32 = [](std::string& s, uint32_t v) {
-    for (int i = 0; i < 4; ++i) s.push_back(char((v >> (8 * i)) & 0xff));
-  };
-  std::string bytes = "DDS ";
-  u32(bytes, 124);  // header size; caps, height, width, pixel format, and depth if a volume
-  u32(bytes, 0x1 | 0x2 | 0x4 | 0x1000 | (depth ? 0x800000 : 0));
-  u32(bytes, height), u32(bytes, width), u32(bytes, width * 4), u32(bytes, depth), u32(bytes, 1);
-  bytes.append(44, '\0');
-  u32(bytes, 32), u32(bytes, 0x40 | 0x1), u32(bytes, 0), u32(bytes, 32);  // RGB with alpha
-  u32(bytes, 0x00ff0000), u32(bytes, 0x0000ff00), u32(bytes, 0x000000ff), u32(bytes, 0xff000000);
-  u32(bytes, 0x1000 | 0x8), u32(bytes, caps2), u32(bytes, 0), u32(bytes, 0), u32(bytes, 0);
-  for (uint32_t t = 0; t < width * height * slices; ++t) bytes += std::string("\0\0\xff\xff", 4);
-  return bytes;
 }
 
 }  // namespace
@@ -145,7 +151,7 @@ TEST(TextureAttack, ImagesPastTheMemoryGivenAreRefusedFromTheirHeader) {
 TEST(TextureAttack, AVolumeIsRefusedNotReadPastItsTexels) {
   const testing::ScratchDir dir("svodag-texvol");
   const std::string dds = dir.file("t.dds");
-  const std::string bytes = ddsOf(4, 4, 64, 0x200000, 64);
+  const std::string bytes = rgbaDds(4, 4, 64, 1);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a volume of 4 x 4 x 64 texels is not a texture this reader "
@@ -186,7 +192,7 @@ TEST(TextureAttack, AJpegCutShortIsAnErrorNotGrey) {
 TEST(TextureAttack, ACubeMapOrAFileOfSeveralImagesIsRefused) {
   const testing::ScratchDir dir("svodag-texcube");
   const std::string dds = dir.file("t.dds");
-  const std::string bytes = ddsOf(4, 4, 0, 0x200 | 0xfc00, 6);
+  const std::string bytes = rgbaDds(4, 4, 0, 6);
   std::ofstream(dds, std::ios::binary) << bytes;
   EXPECT_EQ(inputError(dds), "m.mtl:4: texture " + dds +
                                  ": a cube map (six faces of an environment) is not a texture "
@@ -230,6 +236,166 @@ TEST(TextureAttack, AnErrorOfSeveralLinesIsOneLine) {
 // One image named with several wrap modes (glTF samplers, or one map_Kd file in two
 // materials): its texels are held once and charged once, each texture sampling with its own
 // wraps. They were copied and charged per wrap mode: two fitted a budget of one no longer.
+// The format is told by the file's first bytes from a short list (docs/colour.md, "Texture
+// formats"): OpenImageIO's own choice ran every reader's probe on a file whose name tells
+// nothing (a Photoshop file with a thumbnail hung for ever in the probe) and read formats no
+// texture needs. A PNM or an SGI image OpenImageIO reads is refused, naming the line; a PNG,
+// a TGA (no magic: told by its header) and an OpenEXR still read.
+TEST(TextureAttack, OnlyTheListedFormatsAreReadToldByTheirFirstBytes) {
+  const testing::ScratchDir dir("svodag-texformats");
+  const uint8_t texels[2 * 1 * 3] = {255, 0, 0, 0, 0, 255};
+  const std::string refusal =
+      ": not an image of a format this reader takes (PNG, JPEG, TIFF, OpenEXR, TGA, BMP or DDS, "
+      "told by its first bytes)";
+  for (const char* name : {"t.ppm", "t.sgi", "t.png", "t.tga", "t.exr"}) {
+    const std::string path = dir.file(name);
+    auto out = OIIO::ImageOutput::create(path);
+    ASSERT_TRUE(out && out->open(path, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
+                out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close())
+        << name;
+    // Under a name that tells nothing, as an upload may have it.
+    const std::string bare = dir.file(std::string(name) + ".bin");
+    std::filesystem::rename(path, bare);
+    const bool listed = std::string(name) == "t.png" || std::string(name) == "t.tga" ||
+                        std::string(name) == "t.exr";
+    if (listed) {
+      const std::vector<Texture> t =
+          readTextures({TextureRef{bare, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+      ASSERT_EQ(t.size(), 1u) << name;
+      EXPECT_EQ(t[0].sample(0.25, 0.5, 0), (LinearRgb{1, 0, 0})) << name;
+      EXPECT_EQ(t[0].sample(0.75, 0.5, 0), (LinearRgb{0, 0, 1})) << name;
+    } else {
+      EXPECT_EQ(inputError(bare), "m.mtl:4: texture " + bare + refusal) << name;
+    }
+  }
+  // Bytes of no format at all, and an empty file.
+  const std::string text = dir.file("t.txt");
+  std::ofstream(text) << "newmtl not an image\n";
+  EXPECT_EQ(inputError(text), "m.mtl:4: texture " + text + refusal);
+  const std::string empty = dir.file("empty.png");
+  std::ofstream(empty).close();
+  EXPECT_EQ(inputError(empty), "m.mtl:4: texture " + empty + refusal);
+}
+
+namespace {
+
+// The process's resident peak since `resetPeakResident` (VmHWM), in bytes.
+uint64_t peakResident() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stoull(line.substr(6)) * 1024;
+  return 0;
+}
+bool resetPeakResident() { return bool(std::ofstream("/proc/self/clear_refs") << "5"); }
+
+}  // namespace
+
+// A decoder may allocate what a corrupt header says before the image's size is known: an
+// OpenEXR attribute that says it is 2 GiB long took 2.1 GB resident in the build's own process
+// (a 16 MiB texture budget). The reader runs in a process of its own, bounded in memory by the
+// budget: the allocation fails there, the texture is an error naming its line, and this
+// process does not grow.
+TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
+  const testing::ScratchDir dir("svodag-texbomb");
+  const std::string exr = dir.file("t.exr");
+  OIIO::ImageSpec spec(2, 1, 3, OIIO::TypeDesc::FLOAT);
+  spec.attribute("svodag:pad", "x");
+  const float texels[2 * 3] = {1, 0, 0, 0, 0, 1};
+  auto out = OIIO::ImageOutput::create(exr);
+  ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, texels) &&
+              out->close());
+  std::string bytes;
+  {
+    std::ifstream in(exr, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const std::string attribute("svodag:pad\0string\0\x01\0\0\0", 22);
+  const size_t at = bytes.find(attribute);
+  ASSERT_NE(at, std::string::npos);
+  bytes.replace(at + 18, 4, std::string("\xf0\xff\xff\x7f", 4));  // 2 GiB less 16 bytes
+  std::ofstream(exr, std::ios::binary | std::ios::trunc) << bytes;
+  ASSERT_TRUE(resetPeakResident());
+  const uint64_t before = peakResident();
+  try {
+    readTextures({TextureRef{exr, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+    ADD_FAILURE() << "read";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_EQ(std::string(e.what()).rfind("m.mtl:4: texture " + exr + ": ", 0), 0u) << e.what();
+  }
+  EXPECT_LT(peakResident() - std::min(before, peakResident()), uint64_t{256} << 20);
+}
+
+// A TIFF's tile size is its header's word: a tile of 32768 x 32768 over 16 x 16 texels made
+// libtiff ask for 24 GB (the build was killed). In the reader process the allocation is refused,
+// and the error says what it was.
+TEST(TextureAttack, ATileLargerThanTheImageIsRefusedItsMemoryBounded) {
+  const testing::ScratchDir dir("svodag-textile");
+  const std::string tif = dir.file("t.tif");
+  OIIO::ImageSpec spec(16, 16, 3, OIIO::TypeDesc::UINT8);
+  spec.tile_width = spec.tile_height = 16;
+  const std::vector<uint8_t> texels(16 * 16 * 3, 200);
+  auto out = OIIO::ImageOutput::create(tif);
+  ASSERT_TRUE(out && out->open(tif, spec) &&
+              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_EQ(inputError(tif), "no error");
+  std::string bytes;
+  {
+    std::ifstream in(tif, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ASSERT_EQ(bytes.substr(0, 4), std::string("II*\0", 4));
+  auto u16 = [&](size_t at) {
+    return unsigned(uint8_t(bytes[at])) | unsigned(uint8_t(bytes[at + 1])) << 8;
+  };
+  const size_t directory = u16(4) | size_t(u16(6)) << 16;
+  int patched = 0;
+  for (unsigned e = 0; e < u16(directory); ++e) {
+    const size_t entry = directory + 2 + 12 * e;
+    if (u16(entry) != 322 && u16(entry) != 323) continue;            // TileWidth, TileLength
+    bytes[entry + 8] = 0, bytes[entry + 9] = char(0x80), ++patched;  // 32768, short or long
+    if (u16(entry + 2) == 4) bytes[entry + 10] = bytes[entry + 11] = 0;
+  }
+  ASSERT_EQ(patched, 2);
+  std::ofstream(tif, std::ios::binary | std::ios::trunc) << bytes;
+  try {
+    readTextures({TextureRef{tif, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+    ADD_FAILURE() << "read";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    EXPECT_EQ(std::string(e.what()),
+              "m.mtl:4: texture " + tif +
+                  ": decoding it asks for more memory than the texture reader may take: a corrupt "
+                  "size in the file, or an image larger than the textures' budget");
+  }
+}
+
+// OpenImageIO's DDS reader never ends on a colour mask of 0 (a mutation of its own test image
+// ran 23 s of CPU in 30 s, and on): the build hung. In the reader process its CPU time is
+// bounded (the floor set to 1 s here), and the texture is an error naming its line.
+TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
+  const testing::ScratchDir dir("svodag-texloop");
+  const std::string dds = dir.file("t.dds");
+  const std::string bytes = rgbaDds(4, 4, 0, 1, /*blueMask=*/0);
+  std::ofstream(dds, std::ios::binary) << bytes;
+  ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
+  std::string error = "no error";
+  try {  // a 16 MiB budget: 1 s more of CPU
+    readTextures({TextureRef{dds, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Input);
+    error = e.what();
+  }
+  ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
+  EXPECT_EQ(error, "m.mtl:4: texture " + dds +
+                       ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
+                       "corrupt file");
+}
+
 TEST(Texture, RefsOfOneImageShareItsTexelsUnderTheirOwnWraps) {
   const std::vector<float> redBlue = {1, 0, 0, 0, 0, 1};  // 2 x 1 texels, linear
   TextureRef repeat{"m.glb", "m.glb: texture 0 (image 0)"};
