@@ -249,10 +249,7 @@ TEST(TextureAttack, OnlyTheListedFormatsAreReadToldByTheirFirstBytes) {
       "told by its first bytes)";
   for (const char* name : {"t.ppm", "t.sgi", "t.png", "t.tga", "t.exr"}) {
     const std::string path = dir.file(name);
-    auto out = OIIO::ImageOutput::create(path);
-    ASSERT_TRUE(out && out->open(path, OIIO::ImageSpec(2, 1, 3, OIIO::TypeDesc::UINT8)) &&
-                out->write_image(OIIO::TypeDesc::UINT8, texels) && out->close())
-        << name;
+    ASSERT_TRUE(testing::writeImage8(path, 2, 1, 3, texels)) << name;
     // Under a name that tells nothing, as an upload may have it.
     const std::string bare = dir.file(std::string(name) + ".bin");
     std::filesystem::rename(path, bare);
@@ -302,9 +299,7 @@ TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
   OIIO::ImageSpec spec(2, 1, 3, OIIO::TypeDesc::FLOAT);
   spec.attribute("svodag:pad", "x");
   const float texels[2 * 3] = {1, 0, 0, 0, 0, 1};
-  auto out = OIIO::ImageOutput::create(exr);
-  ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, texels) &&
-              out->close());
+  ASSERT_TRUE(testing::writeImage(exr, spec, texels));
   std::string bytes;
   {
     std::ifstream in(exr, std::ios::binary);
@@ -337,9 +332,7 @@ TEST(TextureAttack, ATileLargerThanTheImageIsRefusedItsMemoryBounded) {
   OIIO::ImageSpec spec(16, 16, 3, OIIO::TypeDesc::UINT8);
   spec.tile_width = spec.tile_height = 16;
   const std::vector<uint8_t> texels(16 * 16 * 3, 200);
-  auto out = OIIO::ImageOutput::create(tif);
-  ASSERT_TRUE(out && out->open(tif, spec) &&
-              out->write_image(OIIO::TypeDesc::UINT8, texels.data()) && out->close());
+  ASSERT_TRUE(testing::writeImage(tif, spec, texels.data()));
   ASSERT_EQ(inputError(tif), "no error");
   std::string bytes;
   {
