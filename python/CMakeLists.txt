@@ -47,6 +47,11 @@ if(standalone)
   endforeach()
   set_target_properties(svodag PROPERTIES INSTALL_RPATH "$ORIGIN/..")
   install(TARGETS svodag RUNTIME DESTINATION svodag/bin)
+  # The texture reader, a module and the process it runs in, beside svodag, where a coloured
+  # build looks for them (pipeline/texture.cpp): without them a textured mesh did not build.
+  set_target_properties(svodag-texture-reader PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS svodag_texture_reader LIBRARY DESTINATION svodag/bin)
+  install(TARGETS svodag-texture-reader RUNTIME DESTINATION svodag/bin)
   return()
 endif()
 
