@@ -194,8 +194,11 @@ void CompactBuild::expectStageBytes(int depth) {
     const CompactedDag inMemory = compactMergedLevels(dag.depth, plain, options);
     auto expectBytes = [&](const std::string& how) {
       std::vector<int> reported;  // each level once, from the leaves up (the crash points)
-      options.onLevel = [&](int g) { reported.push_back(g); };
-      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+      // A copy: options outlives this call, and its onLevel would go on
+      // pushing into this frame's `reported` after it is gone.
+      CompactStageOptions counted = options;
+      counted.onLevel = [&](int g) { reported.push_back(g); };
+      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, counted);
       std::vector<int> levels(size_t(dag.depth - 1));
       std::iota(levels.rbegin(), levels.rend(), 0);
       EXPECT_EQ(reported, levels) << how;
