@@ -240,8 +240,8 @@ TEST_F(TiledBuild, JournalIgnoresATornLastLine) {
   EXPECT_EQ(Journal(path).entries().size(), 3u);
   // A flipped byte in a whole line drops that line alone: the finished
   // work the lines after it name is kept, and appends follow them.
-  std::string text = bytesOf(path).data();
-  text.resize(bytesOf(path).size());
+  const std::vector<char> bytes = bytesOf(path);  // no NUL at the end: not a C string
+  std::string text(bytes.begin(), bytes.end());
   text[2] = 'X';
   std::ofstream(path, std::ios::binary | std::ios::trunc) << text;
   Journal damaged(path);
