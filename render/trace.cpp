@@ -340,12 +340,15 @@ class BreadthFirstSvoTree {
   std::vector<uint64_t> rank_;
 };
 
-// The cubes of level `stop` that hold voxels, merged into one box.
+// The cubes of level `stop` that hold voxels, merged into one box. A cube
+// of level `stop` is known from its parent's mask: its Ref is not asked
+// for, since at stop = depth it is a voxel, which has none (child() of a
+// level depth-1 node reads a voxel group's byte as a reference).
 template <class Tree>
 void growBounds(const Tree& tree, int level, typename Tree::Ref node,
                 const std::array<int64_t, 3>& corner, int stop, VoxelBox& box) {
   const int64_t size = int64_t{1} << (tree.depth() - level);
-  if (level == stop) {
+  if (level == stop) {  // the root, where stop is 0
     for (size_t a = 0; a < 3; ++a)
       box.lo[a] = std::min(box.lo[a], corner[a]), box.hi[a] = std::max(box.hi[a], corner[a] + size);
     return;
@@ -356,6 +359,11 @@ void growBounds(const Tree& tree, int level, typename Tree::Ref node,
     const std::array<int64_t, 3> c = {corner[0] + (octant & 1) * size / 2,
                                       corner[1] + (octant >> 1 & 1) * size / 2,
                                       corner[2] + (octant >> 2 & 1) * size / 2};
+    if (level + 1 == stop) {
+      for (size_t a = 0; a < 3; ++a)
+        box.lo[a] = std::min(box.lo[a], c[a]), box.hi[a] = std::max(box.hi[a], c[a] + size / 2);
+      continue;
+    }
     growBounds(tree, level + 1, tree.child(level, node, mask, octant), c, stop, box);
   }
 }
