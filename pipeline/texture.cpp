@@ -125,7 +125,15 @@ std::string defaultTextureReaderPath() {
   const std::string name = "libsvodag_texture_reader.so";
   if (n <= 0) return name;
   self[n] = 0;
-  return (std::filesystem::path(self).parent_path() / name).string();
+  // Beside the executable (the build tree, the Python package), else in the lib folder beside
+  // its bin folder (an install of bin/ and lib/: the container image, whose textured builds
+  // failed "cannot load the texture reader"). Neither: the first, which the error names.
+  const std::filesystem::path bin = std::filesystem::path(self).parent_path();
+  const std::filesystem::path beside = bin / name, installed = bin.parent_path() / "lib" / name;
+  std::error_code error;
+  if (!std::filesystem::exists(beside, error) && std::filesystem::exists(installed, error))
+    return installed.string();
+  return beside.string();
 }
 
 namespace {

@@ -43,7 +43,8 @@ class Texture {
   WrapMode wrapU_, wrapV_;
 };
 
-// The module's path: libsvodag_texture_reader.so in the folder of the running executable.
+// The module's path: libsvodag_texture_reader.so in the folder of the running executable, or
+// in ../lib from it (bin/ and lib/ of an install) when it is not there.
 std::string defaultTextureReaderPath();
 
 // Reads every texture (Error Input naming the texture's place - the .mtl
