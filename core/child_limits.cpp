@@ -2,6 +2,9 @@
 
 #include <sys/resource.h>
 #include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
 
 #include <csignal>
 #include <cstdlib>
@@ -38,6 +41,19 @@ void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
   const struct rlimit noCore { 0, 0 };
   ::setrlimit(RLIMIT_CORE, &noCore);
   limitCpuSeconds(cpuSeconds);
+}
+
+ssize_t readFromChild(int fd, void* data, size_t n) {
+  char* p = static_cast<char*>(data);
+  size_t done = 0;
+  while (done < n) {
+    const ssize_t r = ::read(fd, p + done, n - done);
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) return -1;
+    if (r == 0) break;
+    done += size_t(r);
+  }
+  return ssize_t(done);
 }
 
 std::string describeChildEnd(int status, uint64_t cpuSeconds, const std::string& cpuWhat) {

@@ -2,6 +2,9 @@
 // texture image): a library's parser may allocate what a corrupt size says, loop, or crash;
 // in a child, each is that file's error and the build goes on.
 #pragma once
+#include <sys/types.h>
+
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
@@ -22,6 +25,11 @@ void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds);
 
 // From here on SIGXCPU ends the process past `seconds` of CPU in all.
 void limitCpuSeconds(uint64_t seconds);
+
+// Reads `n` bytes of a reader child's answer from its pipe or socket: the count read, which is
+// `n` unless the stream ended first (the child ended or crashed), or -1 when a read failed
+// (errno says why).
+ssize_t readFromChild(int fd, void* data, size_t n);
 
 // How a reader child that did not exit 0 ended, in words: "the reader ran past its CPU time
 // limit of N s<cpuWhat>: a loop in a corrupt file", "the reader was killed by signal 11

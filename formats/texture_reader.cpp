@@ -112,7 +112,7 @@ extern "C" int svodag_read_texture_v2(const char* path, uint64_t maxBytes,
                     std::to_string(spec.width) + " x " + std::to_string(spec.height) + " x " +
                     std::to_string(spec.depth) + " texels is not a texture this reader takes");
   // A cube map is six faces stacked into one image, and a file of several images (a multi-page
-  // TIFF, a multi-part EXR, a GIF's frames) holds more than one picture: read as one texture,
+  // TIFF, a multi-part EXR) holds more than one picture: read as one texture,
   // the mesh would silently get a face or a page that was not meant for it.
   if (spec.get_string_attribute("textureformat") == "CubeFace Environment")
     return fail(error, errorSize,

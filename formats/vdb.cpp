@@ -288,20 +288,11 @@ class PipeReader {
   PipeReader(int fd, const std::string& path) : fd_(fd), path_(path) {}
   // False at the end of the stream before the first byte of a value.
   bool bytes(void* data, size_t n, bool endAllowed = false) {
-    char* p = static_cast<char*>(data);
-    size_t done = 0;
-    while (done < n) {
-      const ssize_t r = ::read(fd_, p + done, n - done);
-      if (r < 0 && errno == EINTR) continue;
-      if (r < 0) throwIoError(path_, "cannot read from the OpenVDB reader process", errno);
-      if (r == 0) {
-        if (done == 0 && endAllowed) return false;
-        ended_ = true;
-        return false;
-      }
-      done += size_t(r);
-    }
-    return true;
+    const ssize_t done = readFromChild(fd_, data, n);
+    if (done < 0) throwIoError(path_, "cannot read from the OpenVDB reader process", errno);
+    if (size_t(done) == n) return true;
+    if (done > 0 || !endAllowed) ended_ = true;
+    return false;
   }
   template <class T>
   bool value(T& v) {

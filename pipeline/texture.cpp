@@ -160,17 +160,8 @@ struct Decoded {
   std::vector<float> rgb;
 };
 
-// False at the end of the stream before all n bytes came.
-bool readFully(int fd, void* data, size_t n) {
-  char* p = static_cast<char*>(data);
-  while (n > 0) {
-    const ssize_t r = ::read(fd, p, n);
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) return false;
-    p += r, n -= size_t(r);
-  }
-  return true;
-}
+// False unless all n bytes came (the stream ended first, or a read failed).
+bool readFully(int fd, void* data, size_t n) { return readFromChild(fd, data, n) == ssize_t(n); }
 
 // The reader module run in a process of its own (formats/texture_reader_main.cpp), started
 // bounded in memory: its libraries, then twice the `budgetBytes` the textures may take (a
