@@ -1,5 +1,6 @@
 #include "core/child_limits.h"
 
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -34,7 +35,9 @@ void limitCpuSeconds(uint64_t seconds) {
   ::setrlimit(RLIMIT_CPU, &cpu);
 }
 
-void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
+void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(1);  // it ended before the signal was asked for
   const struct rlimit addressSpace { rlim_t(addressSpaceBytes), rlim_t(addressSpaceBytes) };
   ::setrlimit(RLIMIT_AS, &addressSpace);
   ::signal(SIGXCPU, SIG_DFL);

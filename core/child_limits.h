@@ -20,8 +20,11 @@ uint64_t readerCpuSeconds(uint64_t floorSeconds, uint64_t fileBytes, uint64_t me
 
 // In a child, between fork and its work (or exec): at most `addressSpaceBytes` of address
 // space (a corrupt size fails an allocation instead of growing past it), SIGXCPU (not ignored,
-// whatever the parent does) past `cpuSeconds` of CPU, no core file. Async-signal-safe.
-void limitChild(uint64_t addressSpaceBytes, uint64_t cpuSeconds);
+// whatever the parent does) past `cpuSeconds` of CPU, no core file; and SIGKILL when its
+// `parent` (getpid() before the fork) ends, so a build killed with SIGKILL leaves no reader
+// running on to its own limits (PR_SET_PDEATHSIG: it is the forking thread's end that counts,
+// so the parent waits for the child on the thread that forked it). Async-signal-safe.
+void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds);
 
 // From here on SIGXCPU ends the process past `seconds` of CPU in all.
 void limitCpuSeconds(uint64_t seconds);

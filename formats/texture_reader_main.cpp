@@ -8,6 +8,7 @@
 // (RLIMIT_CPU) and WALL_SECONDS of wall time (SIGALRM: a decoder that waits for ever uses no
 // CPU). The process ends at the end of its input.
 #include <dlfcn.h>
+#include <signal.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -19,6 +20,7 @@
 #include <string>
 
 #include "core/child_limits.h"
+#include "core/crash_point.h"
 #include "formats/texture_reader.h"
 
 namespace {
@@ -69,6 +71,10 @@ uint64_t cpuSecondsUsed() {
 
 int main(int argc, char** argv) {
   if (argc != 2) return 2;
+  // Ctrl-C at a terminal reaches the build's whole process group: the build stops this
+  // process and says it was cancelled, where a reader killed by it was the image's error.
+  ::signal(SIGINT, SIG_IGN);
+  ::signal(SIGTERM, SIG_IGN);
   void* handle = ::dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
   const auto read = handle ? reinterpret_cast<decltype(&svodag_read_texture_v2)>(
                                  ::dlsym(handle, "svodag_read_texture_v2"))
@@ -84,6 +90,7 @@ int main(int argc, char** argv) {
                       (handle ? "a function is missing" : std::string(::dlerror())) + ")");
       continue;
     }
+    svodag::crashPoint("texture-reader-image");  // tests hold the reader here
     svodag::limitCpuSeconds(cpuSecondsUsed() + request[1]);
     ::alarm(unsigned(std::min<uint64_t>(request[2], 1u << 30)));
     SvodagTextureImage image{};

@@ -686,12 +686,12 @@ uint64_t mappedBytes() {
 
 [[noreturn]] void childMain(const std::string& path, const std::optional<std::string>& gridName,
                             uint64_t memoryLimit, const std::optional<std::string>& colourGrid,
-                            uint64_t cpuSeconds, int fd) {
+                            uint64_t cpuSeconds, pid_t parent, int fd) {
   // One thread: a forked child has none of the parent's worker threads.
   tbb::global_control oneThread(tbb::global_control::max_allowed_parallelism, 1);
   // A corrupt size fails an allocation here instead of growing past the limit.
   // A loop ends at SIGXCPU, without a core file.
-  limitChild(mappedBytes() + memoryLimit, cpuSeconds);
+  limitChild(parent, mappedBytes() + memoryLimit, cpuSeconds);
   PipeWriter out(fd);
   int kind = 0;
   int systemError = 0;
@@ -770,6 +770,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0)
     throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
+  const pid_t parent = ::getpid();
   const pid_t child = ::fork();
   if (child < 0) {
     const int err = errno;
@@ -778,7 +779,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   }
   if (child == 0) {
     ::close(fds[0]);
-    childMain(path, gridName, memoryLimit, colourGrid, cpuSeconds, fds[1]);
+    childMain(path, gridName, memoryLimit, colourGrid, cpuSeconds, parent, fds[1]);
   }
   ::close(fds[1]);
 

@@ -163,7 +163,7 @@ std::vector<Texture> loadTextures(const BuildContext& c) {
   return readTextures(
       readTextureList(c.work),
       c.options.textureReader.empty() ? defaultTextureReaderPath() : c.options.textureReader,
-      c.options.sideFilesUnder, textureBudgetOf(c.memory));
+      c.options.sideFilesUnder, textureBudgetOf(c.memory), c.interrupter);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "pipeline/texture.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -20,6 +21,7 @@
 #include "core/child_limits.h"
 #include "core/cpu_features.h"
 #include "core/error.h"
+#include "core/interrupter.h"
 #include "formats/mesh/side_files.h"
 
 namespace svodag {
@@ -180,6 +182,7 @@ class ReaderProcess {
     const uint64_t addressSpace = kReaderBaseBytes + 2 * std::min(budgetBytes, uint64_t{1} << 60);
     char* const argv[] = {const_cast<char*>(helper_.c_str()), const_cast<char*>(readerPath.c_str()),
                           nullptr};
+    const pid_t parent = ::getpid();
     pid_ = ::fork();
     if (pid_ < 0) {
       const int err = errno;
@@ -188,7 +191,7 @@ class ReaderProcess {
     }
     if (pid_ == 0) {  // async-signal-safe calls only, up to the exec
       if (::dup2(pair[1], 0) < 0) ::_exit(127);
-      limitChild(addressSpace, kReaderCpuFloorSeconds);
+      limitChild(parent, addressSpace, kReaderCpuFloorSeconds);
       ::execv(helper_.c_str(), argv);
       ::_exit(127);
     }
@@ -199,15 +202,12 @@ class ReaderProcess {
   ReaderProcess& operator=(const ReaderProcess&) = delete;
   ~ReaderProcess() {
     ::close(socket_);
-    if (pid_ > 0) {
-      ::kill(pid_, SIGKILL);
-      while (::waitpid(pid_, nullptr, 0) < 0 && errno == EINTR) {
-      }
-    }
+    if (pid_ > 0) end();
   }
 
   // The image open as `fd`, at most `maxBytes` of texels with their pyramid; `where` names it.
-  Decoded decode(int fd, uint64_t maxBytes, const std::string& where) {
+  // Stopped by `stop` while the reader works: the reader is killed and the build cancelled.
+  Decoded decode(int fd, uint64_t maxBytes, const std::string& where, const Interrupter& stop) {
     struct stat file {};
     ::fstat(fd, &file);
     // The memory it may fill: the texels left of the budget, at most the largest texture's.
@@ -234,6 +234,7 @@ class ReaderProcess {
     Decoded d;
     bool complete = false;
     std::string fault;
+    if (sent == ssize_t(sizeof request)) waitForAnswer(stop, where);
     if (sent == ssize_t(sizeof request) && readFully(socket_, &d.result, sizeof d.result)) {
       if (d.result == 0) {
         int32_t size[3] = {};
@@ -260,11 +261,8 @@ class ReaderProcess {
     }
     if (complete && fault.empty()) return d;
     // The process is no use after this image: it ended, or broke its own rules.
-    ::kill(pid_, SIGKILL);
-    int status = 0;
-    while (::waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
-    }
-    pid_ = -1;
+    const int status = end();
+    stop.check("while reading " + where);  // a cancel, not the image's fault
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
       throw Error(ErrorKind::Usage, helper_ +
                                         ": cannot start the texture reader; `ninja -C build "
@@ -279,6 +277,34 @@ class ReaderProcess {
   }
 
  private:
+  // Kills the reader and waits for it: its wait status.
+  int end() {
+    ::kill(pid_, SIGKILL);
+    int status = 0;
+    while (::waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
+    }
+    pid_ = -1;
+    return status;
+  }
+
+  // Until the reader's answer starts (or its socket ends), looking at `stop` every tenth
+  // of a second: a decoder caught in a loop holds the reader until its CPU limit (minutes),
+  // and SIGTERM or Ctrl-C must stop the build now, its work kept. A signal's handler may run
+  // on any of the build's threads, so the wait does not count on being interrupted by it.
+  void waitForAnswer(const Interrupter& stop, const std::string& where) {
+    struct pollfd answer {
+      socket_, POLLIN, 0
+    };
+    for (;;) {
+      const int ready = ::poll(&answer, 1, 100);
+      if (ready > 0 || (ready < 0 && errno != EINTR)) return;  // the reads that follow tell
+      if (stop.interrupted()) {
+        end();
+        stop.check("while reading " + where);
+      }
+    }
+  }
+
   std::string helper_;
   pid_t pid_ = -1;
   int socket_ = -1;
@@ -301,7 +327,7 @@ std::string namingTheFile(std::string reason, const std::string& path) {
 
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath, const std::string& sideFilesUnder,
-                                  const TextureBudget& budget) {
+                                  const TextureBudget& budget, const Interrupter& stop) {
   std::vector<Texture> textures;
   const bool needsReader =
       std::any_of(refs.begin(), refs.end(), [](const TextureRef& r) { return !r.decoded; });
@@ -342,7 +368,7 @@ std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
     Decoded image;
     try {
       if (!process) process.emplace(readerPath, budget.bytes);
-      image = process->decode(fd, left, where);
+      image = process->decode(fd, left, where, stop);
     } catch (...) {
       ::close(fd);
       throw;

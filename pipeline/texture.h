@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/interrupter.h"
 #include "formats/mesh/surface_colour.h"
 
 namespace svodag {
@@ -55,10 +56,13 @@ std::string defaultTextureReaderPath();
 // the tiles, which read it later. Their Texture::bytes() stay within
 // budget.bytes (TextureBudget, surface_colour.h): an image that would pass
 // it is refused (throwTexturePastBudget) from its header, before it is
-// decoded; one a mesh's reader decoded (glTF's) before it is copied.
+// decoded; one a mesh's reader decoded (glTF's) before it is copied. `stop`
+// interrupted while an image is decoded (SIGTERM, Ctrl-C) ends the reader
+// process and throws Error Cancelled naming the texture.
 std::vector<Texture> readTextures(const std::vector<TextureRef>& refs,
                                   const std::string& readerPath = defaultTextureReaderPath(),
                                   const std::string& sideFilesUnder = "",
-                                  const TextureBudget& budget = {});
+                                  const TextureBudget& budget = {},
+                                  const Interrupter& stop = Interrupter::never());
 
 }  // namespace svodag

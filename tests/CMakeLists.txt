@@ -98,6 +98,8 @@ add_test(NAME texture_channels
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/texture_channels_test.sh $<TARGET_FILE:svodag>)
 add_test(NAME texture_install
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/texture_install_test.sh $<TARGET_FILE:svodag>)
+add_test(NAME texture_cancel
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/texture_cancel_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>)
 add_test(NAME file_changed_while_read
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/file_changed_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_preview
