@@ -31,6 +31,11 @@ struct DagView {
   std::span<const uint64_t> leaves;
 
   int levelCount() const { return static_cast<int>(interior.size()) + 1; }
+  // What interior level `level`'s references index: the words of the level under it, or the
+  // leaves under the last (the bound `childWithin` takes).
+  uint64_t sizeBelow(size_t level) const {
+    return level + 1 < interior.size() ? interior[level + 1].size() : leaves.size();
+  }
 };
 
 struct Dag {

@@ -36,7 +36,7 @@ class SlabBuilder {
     double count = 0;
     for (int i = 0, octant = 0; octant < 8; ++octant)
       if (mask >> octant & 1) {
-        const uint32_t ref = childWithin(words, word, uint64_t(i++), below(level));
+        const uint32_t ref = childWithin(words, word, uint64_t(i++), dag_.sizeBelow(size_t(level)));
         children[size_t(octant)] = slabs_[size_t(level) + 1][ref];
         count += weight[size_t(octant)] = double(voxels_[size_t(level) + 1][ref]);
       }
@@ -53,12 +53,6 @@ class SlabBuilder {
   }
 
  private:
-  // The references' bound under interior level `level` (childWithin, core/dag.h): the file is
-  // mapped shared, and one rewritten since it was validated was read out of bounds here.
-  uint64_t below(int level) const {
-    return level + 1 < depth_ - 2 ? dag_.interior[size_t(level) + 1].size() : dag_.leaves.size();
-  }
-
   // A part of the node being bounded: a descendant (an interior node, or a
   // brick) at `offset` in the node's units, `scale` of its width.
   struct Part {
@@ -92,7 +86,9 @@ class SlabBuilder {
       const double half = scale * 0.5;
       for (int i = 0, octant = 0; octant < 8; ++octant) {
         if (!(mask >> octant & 1)) continue;
-        Part part{l + 1, childWithin(words, w, uint64_t(i++), below(l)), offset, half, 0, 0};
+        Part part{l + 1,  childWithin(words, w, uint64_t(i++), dag_.sizeBelow(size_t(l))),
+                  offset, half,
+                  0,      0};
         for (int a = 0; a < 3; ++a) part.offset[size_t(a)] += half * double(octant >> a & 1);
         const double at = n[0] * part.offset[0] + n[1] * part.offset[1] + n[2] * part.offset[2];
         if (part.level == depth_ - 2) {  // a brick: its box

@@ -159,8 +159,7 @@ class TracingDagTree {
       // Every reference is kept within the level below (childWithin): the file is mapped
       // shared, and one rewritten since it was validated was read out of bounds here.
       const std::span<const uint32_t> words = dag.interior[l];
-      const uint64_t below =
-          level + 1 < depth_ - 2 ? dag.interior[l + 1].size() : dag.leaves.size();
+      const uint64_t below = dag.sizeBelow(l);
       const int count = std::popcount(childMaskOf(words[word]));
       const uint64_t block = used;
       if (used + uint64_t(count) > children)
