@@ -389,16 +389,16 @@ std::string structureFault(const SymDag& dag) {
         level.firstChild.back() != level.children.size())
       return where + "child lists do not match the nodes";
     for (uint64_t i = 0; i < level.nodeCount(); ++i) {
-      const std::string node = where + "node " + std::to_string(i);
-      if (level.masks[i] == 0) return node + " is empty";
+      const auto node = [&] { return where + "node " + std::to_string(i); };  // when it fails
+      if (level.masks[i] == 0) return node() + " is empty";
       if (level.firstChild[i + 1] < level.firstChild[i] ||
           level.firstChild[i + 1] - level.firstChild[i] != uint64_t(std::popcount(level.masks[i])))
-        return node + ": its child count does not match its mask";
+        return node() + ": its child count does not match its mask";
       for (uint64_t c = level.firstChild[i]; c < level.firstChild[i + 1]; ++c) {
         if (level.children[c].node >= below)
-          return node + ": child " + std::to_string(level.children[c].node) + " is out of range";
+          return node() + ": child " + std::to_string(level.children[c].node) + " is out of range";
         if (level.children[c].transform >= G)
-          return node + ": transform " + std::to_string(level.children[c].transform) +
+          return node() + ": transform " + std::to_string(level.children[c].transform) +
                  " is not in the group";
       }
     }

@@ -473,18 +473,21 @@ void CompactStructure::checkReferences(int level, std::span<const uint8_t> bytes
       above, [&](uint64_t, const char*) {}, [](uint64_t) {},
       [&](uint64_t at, uint64_t value, int octant, int code) {
         const uint64_t position = value >> transformBitCount;
-        // A follows child's position is its sibling's end: named as such.
-        const std::string where = "node at byte " + std::to_string(at) + ": ";
-        const std::string what =
-            follows && code == 3
-                ? "octant " + std::to_string(octant) + " follows its sibling to " +
-                      (childIsLeaf ? "leaf " : "byte ") + std::to_string(position) + ", "
-                : std::string(childIsLeaf ? "leaf " : "reference ") + std::to_string(position) +
-                      " is ";
-        if (childIsLeaf && position >= leaves) fail(level - 1, where + what + "out of range");
+        // Named only when it fails (a string per reference was most of this walk's time). A
+        // follows child's position is its sibling's end: named as such.
+        const auto named = [&](const char* fault) {
+          return "node at byte " + std::to_string(at) + ": " +
+                 (follows && code == 3
+                      ? "octant " + std::to_string(octant) + " follows its sibling to " +
+                            (childIsLeaf ? "leaf " : "byte ") + std::to_string(position) + ", "
+                      : std::string(childIsLeaf ? "leaf " : "reference ") +
+                            std::to_string(position) + " is ") +
+                 fault;
+        };
+        if (childIsLeaf && position >= leaves) fail(level - 1, named("out of range"));
         if (!childIsLeaf && (position >= uint64_t(starts_.size()) * 64 ||
                              !(starts_[position >> 6] >> (position & 63) & 1)))
-          fail(level - 1, where + what + "not the start of a node of the level below");
+          fail(level - 1, named("not the start of a node of the level below"));
       },
       bytes, childIsLeaf);
 }

@@ -273,12 +273,13 @@ void SvdagPrefix::addPlainLevel(int level, std::span<const uint8_t> section) {
     std::vector<uint64_t> starts((words.size() + 63) / 64, 0);
     uint64_t nodes = 0;
     for (size_t at = 0; at < words.size(); ++nodes) {
-      const std::string node = "node " + str(nodes) + " (word " + str(at) + ")";
-      if (words[at] >> 8 != 0) fail(where, node + ": reserved header bits are set");
+      // Named only when it fails: a string per node was a tenth of opening a file.
+      const auto node = [&] { return "node " + str(nodes) + " (word " + str(at) + ")"; };
+      if (words[at] >> 8 != 0) fail(where, node() + ": reserved header bits are set");
       const uint32_t mask = childMaskOf(words[at]);
-      if (mask == 0) fail(where, node + " has no children");
+      if (mask == 0) fail(where, node() + " has no children");
       const size_t length = 1 + std::popcount(mask);
-      if (length > words.size() - at) fail(where, node + " runs past the end of the level");
+      if (length > words.size() - at) fail(where, node() + " runs past the end of the level");
       starts[at >> 6] |= uint64_t{1} << (at & 63);
       at += length;
     }
