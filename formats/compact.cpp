@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/little_endian.h"
+#include "core/node_starts.h"
 #include "core/prefetch.h"
 #include "formats/compact_walk.h"
 
@@ -539,27 +540,26 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
       layout = compact::kLayoutPerLevel;
   std::vector<std::vector<ParsedNode>> parsed(count - 1);
   std::vector<std::vector<uint64_t>> starts(count - 1);  // each level's node offsets, ascending
+  std::vector<NodeStarts> ordinals(count - 1);           // the same, to an offset's node
   for (int l = count - 2; l >= 0; --l) {
     const CompactLevelView view(levels[l]);
     const bool follows = view.follows();
-    const std::vector<uint64_t>& startsBelow = l + 2 == count ? starts[0] : starts[l + 1];
+    const NodeStarts& below = ordinals[l + 2 == count ? 0 : l + 1];
     int slot = 0;
     uint64_t node = 0, furthest = 0;  // the node's offset; its children's last stored index
     walkCompactNodes(
         levels[l], unchecked,
         [&](uint64_t at) {
           starts[l].push_back(at);
+          ordinals[l].add(at);
           parsed[l].push_back({uint8_t(CompactLevelView::childMask(view.header(at))), {}});
           node = at;
           slot = 0;
         },
         [&](uint64_t, uint64_t value, int octant, int code) {
           const uint64_t reference = value >> tbits;
-          const uint64_t child =
-              l + 2 == count
-                  ? reference
-                  : uint64_t(std::lower_bound(startsBelow.begin(), startsBelow.end(), reference) -
-                             startsBelow.begin());
+          // A search of the starts below was half of opening a compact file.
+          const uint64_t child = l + 2 == count ? reference : below.ordinal(reference);
           // The writer's rule: code 3 exactly where the child is the node
           // after the earlier sibling's furthest into the level below.
           if (follows && code != 3 && slot > 0 && child == furthest + 1)
@@ -570,6 +570,7 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
           parsed[l].back().kids[size_t(slot++)] = {uint32_t(child), uint8_t(value & transformMask)};
         },
         levels[l + 1], l + 2 == count);
+    ordinals[l].finish();
   }
 
   // Canonical order, bottom-up: sort each level by content, children renamed.
