@@ -584,11 +584,14 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
   // the canonical check finds is named by the node's byte.
   std::vector<std::vector<uint32_t>> storedOf(count);
   {
+    // Sorted as (value, stored index) pairs side by side: the order of a stable sort of the
+    // indices, without a random read of the value per comparison.
+    std::vector<std::pair<uint64_t, uint32_t>> sorted(storedLeaves.size());
+    for (size_t i = 0; i < sorted.size(); ++i) sorted[i] = {storedLeaves[i], uint32_t(i)};
+    std::sort(sorted.begin(), sorted.end());
     std::vector<uint32_t>& byMask = storedOf.back();
-    byMask.resize(storedLeaves.size());
-    std::iota(byMask.begin(), byMask.end(), 0u);
-    std::stable_sort(byMask.begin(), byMask.end(),
-                     [&](uint32_t a, uint32_t b) { return storedLeaves[a] < storedLeaves[b]; });
+    byMask.resize(sorted.size());
+    for (size_t k = 0; k < sorted.size(); ++k) byMask[k] = sorted[k].second;
     for (size_t k = 0; k < byMask.size(); ++k) {
       canonicalOf[byMask[k]] = uint32_t(k);
       dag.leaves.push_back(storedLeaves[byMask[k]]);
@@ -602,11 +605,20 @@ SymDag canonicalCompact(int depth, const std::vector<std::span<const uint8_t>>& 
       for (int s = 0, n = std::popcount(p.mask); s < n; ++s)
         keys[i][1 + s] = uint64_t(canonicalOf[p.kids[s].node]) << 8 | p.kids[s].transform;
     }
+    // By the key's first two words packed (the mask, the first child), beside the stored index,
+    // then the whole key and the index where those tie: a stable sort's order of the keys, with
+    // the key itself read only on a tie (each of its reads a cache miss, 72 bytes apart).
+    std::vector<std::pair<uint64_t, uint32_t>> sorted(keys.size());
+    for (size_t i = 0; i < keys.size(); ++i)
+      sorted[i] = {keys[i][0] << 56 | keys[i][1], uint32_t(i)};
+    std::sort(sorted.begin(), sorted.end(), [&](const auto& a, const auto& b) {
+      if (a.first != b.first) return a.first < b.first;
+      const auto order = keys[a.second] <=> keys[b.second];
+      return order != 0 ? order < 0 : a.second < b.second;
+    });
     std::vector<uint32_t>& byKey = storedOf[size_t(l)];
     byKey.resize(keys.size());
-    std::iota(byKey.begin(), byKey.end(), 0u);
-    std::stable_sort(byKey.begin(), byKey.end(),
-                     [&](uint32_t a, uint32_t b) { return keys[a] < keys[b]; });
+    for (size_t k = 0; k < sorted.size(); ++k) byKey[k] = sorted[k].second;
     SymLevel& level = dag.interior[l];
     level.firstChild.push_back(0);
     const size_t belowCount = canonicalOf.size();
