@@ -102,7 +102,11 @@ void addPreviewCommand(CLI::App& app, PreviewCommand& c) {
 }
 
 int runPreview(const PreviewCommand& c) {
-  const SvdagFile file = SvdagFile::openDescriptor(c.fd, c.name, false);
+  // The catalogue validated these bytes whole (their header checksum is c.checksum, compared
+  // below): the canonical check again, about 7 s for a compact file of 66 MB, would take a large
+  // one's preview past its time limit. The structure is checked, so the walk is safe.
+  const SvdagFile file =
+      SvdagFile::openDescriptor(c.fd, c.name, false, CompactCheck::StructureOnly);
   // Changed in place since the catalogue validated it: its picture must not
   // be cached under the checksum of the bytes it replaced.
   if (hex64(file.contents().headerChecksum) != c.checksum) {

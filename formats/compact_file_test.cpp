@@ -469,4 +469,41 @@ TEST(CompactFile, AChangedLayoutByteNamesItsLevelAndByte) {
   EXPECT_EQ(layouts, (std::set<int>{compact::kLayoutFollows, compact::kLayoutWidthsInParentOrder}));
 }
 
+// svodag-serve's preview renderer opens bytes its catalogue validated whole, named by their
+// header checksum (CompactCheck::StructureOnly): a fault of the canonical form alone passes
+// there, every structural fault is refused with the message of a whole check.
+TEST(CompactFile, AStructureOnlyOpenLeavesOutTheCanonicalFormAlone) {
+  const std::string corpus = std::string(SVODAG_SOURCE_DIR) + "/tests/corpus/svdag/";
+  for (const char* name :
+       {"bad-compact-layout-2-not-chosen.svdag", "bad-compact-once-order.svdag"}) {
+    const std::vector<uint8_t> bytes = readBytes(corpus + name);
+    EXPECT_NE(parseError(bytes, false), "") << name;
+    EXPECT_EQ(parseError(bytes, false, CompactCheck::StructureOnly), "") << name;
+  }
+  for (const char* name :
+       {"bad-compact-follows-past-level.svdag", "bad-compact-follows-first-child.svdag",
+        "bad-compact-layout-mixed.svdag"}) {
+    const std::vector<uint8_t> bytes = readBytes(corpus + name);
+    const std::string whole = parseError(bytes, false);
+    EXPECT_NE(whole, "") << name;
+    EXPECT_EQ(parseError(bytes, false, CompactCheck::StructureOnly), whole) << name;
+  }
+  // A flipped byte is a checksum's fault either way.
+  std::vector<uint8_t> flipped = readBytes(corpus + "valid-compact-48.svdag");
+  EXPECT_EQ(parseError(flipped, false, CompactCheck::StructureOnly), "");
+  flipped[flipped.size() / 2] ^= 1;
+  EXPECT_NE(parseError(flipped, false, CompactCheck::StructureOnly), "");
+  // Expanding needs the whole check's reduced DAG.
+  const std::vector<uint8_t> valid = readBytes(corpus + "valid-compact-48.svdag");
+  std::vector<uint64_t> aligned((valid.size() + 7) / 8);
+  std::memcpy(aligned.data(), valid.data(), valid.size());
+  try {
+    parseSvdag({reinterpret_cast<const uint8_t*>(aligned.data()), valid.size()}, "v.svdag", true,
+               CompactCheck::StructureOnly);
+    ADD_FAILURE() << "expanded without the whole check";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Internal) << e.what();
+  }
+}
+
 }  // namespace svodag

@@ -227,7 +227,9 @@ std::shared_ptr<const ColourAttribute> parseColour(
 }
 
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
-                         bool expandCompact) {
+                         bool expandCompact, CompactCheck check) {
+  if (expandCompact && check != CompactCheck::Whole)
+    throw Error(ErrorKind::Internal, name + ": a compact file is expanded only once checked whole");
   // Sections are read in place as u32 and u64 arrays.
   if (reinterpret_cast<uintptr_t>(bytes.data()) % kSectionAlignment != 0)
     throw Error(ErrorKind::Internal, name + ": parseSvdag needs an 8-byte aligned buffer");
@@ -238,12 +240,13 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   for (int l = 0; l < prefix.levelCount(); ++l)
     levels.push_back(sections[size_t(prefix.levelEntry(l))]);
   prefix.addLevels(levels);
-  const std::optional<SymDag> reduced = prefix.checkWhole();
+  const std::optional<SymDag> reduced =
+      prefix.compact() && check == CompactCheck::StructureOnly ? std::nullopt : prefix.checkWhole();
 
   SvdagContents out;
   out.transform = prefix.transform();
   out.voxelCount = prefix.header().voxelCount;
-  if (reduced) {
+  if (prefix.compact()) {
     out.symmetryGroup = prefix.symmetryGroup();
     out.compactLevels = prefix.compactLevels();
     out.dag.depth = prefix.depth();
@@ -274,7 +277,8 @@ SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
   return openDescriptor(fd, path, expandCompact);
 }
 
-SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name, bool expandCompact) {
+SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name, bool expandCompact,
+                                    CompactCheck check) {
   SvdagFile file;
   file.path_ = name;
   struct stat st {};
@@ -283,7 +287,7 @@ SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name, bool expand
   const size_t size = static_cast<size_t>(st.st_size);
   file.mapping_ = FileMapping(fd, size, name);
   try {
-    file.contents_ = parseSvdag(file.bytes(), name, expandCompact);
+    file.contents_ = parseSvdag(file.bytes(), name, expandCompact, check);
   } catch (const Error&) {
     file.throwIfChanged();  // zero pages where the file was cut short: its change is the fault
     throw;

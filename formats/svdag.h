@@ -55,8 +55,16 @@ std::string metadataFault(std::string_view text);
 // `expandCompact` false they are not expanded to the plain DAG: `dag` then
 // has the depth alone, and only `compactLevels` hold the voxels (what a
 // tracer in place needs, render/compact_trace.h).
+//
+// `check` StructureOnly leaves out of a version-2 file's checks its canonical
+// form and voxel count (section 14's re-encoding, most of an open's time):
+// every structural check that makes a walk safe stays, and so do the
+// checksums. For bytes another process validated whole, named by their header
+// checksum, which the caller compares (svodag-serve's preview renderer: the
+// catalogue validated the file). Not with `expandCompact`.
+enum class CompactCheck { Whole, StructureOnly };
 SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name,
-                         bool expandCompact = true);
+                         bool expandCompact = true, CompactCheck check = CompactCheck::Whole);
 // The colour attribute of a colour file (prefix.colour()) whose plain DAG
 // `dag` is validated: the directory and every colour section, `sections`
 // indexed by table entry (checkSection gave them). parseSvdag and the
@@ -72,7 +80,8 @@ class SvdagFile {
   // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
   // bytes validated are those of the inode the caller opened, whatever
   // happens to its path; `name` names it in errors.
-  static SvdagFile openDescriptor(int fd, const std::string& name, bool expandCompact = true);
+  static SvdagFile openDescriptor(int fd, const std::string& name, bool expandCompact = true,
+                                  CompactCheck check = CompactCheck::Whole);
   SvdagFile(SvdagFile&&) noexcept;
   SvdagFile& operator=(SvdagFile&&) noexcept;
   ~SvdagFile();

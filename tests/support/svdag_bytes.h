@@ -38,11 +38,13 @@ inline std::unique_ptr<ParsedSvdag> parseAligned(const std::vector<uint8_t>& byt
 
 // The reader's message for `bytes` as "test.svdag", "" when it accepts them;
 // any error must be a Format error.
-inline std::string parseError(const std::vector<uint8_t>& bytes) {
+inline std::string parseError(const std::vector<uint8_t>& bytes, bool expandCompact = true,
+                              CompactCheck check = CompactCheck::Whole) {
   std::vector<uint64_t> aligned((bytes.size() + 7) / 8);
   if (!bytes.empty()) std::memcpy(aligned.data(), bytes.data(), bytes.size());
   try {
-    parseSvdag({reinterpret_cast<const uint8_t*>(aligned.data()), bytes.size()}, "test.svdag");
+    parseSvdag({reinterpret_cast<const uint8_t*>(aligned.data()), bytes.size()}, "test.svdag",
+               expandCompact, check);
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Format) << e.what();
     return e.what();
