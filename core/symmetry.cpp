@@ -358,11 +358,15 @@ std::vector<std::vector<uint64_t>> stabilizers(const SymDag& dag) {
     for (uint64_t i = 0; i < level.nodeCount(); ++i) {
       const SymChild* kids = &level.children[level.firstChild[i]];
       const NodeKey own = keyOf(level.masks[i], kids);
+      // The children's stabilizers read once, not once per transform (each a likely miss).
+      std::array<uint64_t, 8> kidStabs{};
+      for (int c = 0, n = std::popcount(level.masks[i]); c < n; ++c)
+        kidStabs[size_t(c)] = stabs[l + 1][kids[c].node];
       uint64_t stab = 0;
       for (int s = 0; s < G; ++s)
         if (tables().mask[s][level.masks[i]] == level.masks[i] &&
             transformedKey(s, level.masks[i], kids,
-                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) == own)
+                           [&](int slot) { return kidStabs[size_t(slot)]; }) == own)
           stab |= uint64_t{1} << s;
       stabs[l].push_back(stab);
     }
@@ -698,9 +702,11 @@ SymmetryFault symmetricMinimalityFault(const SymDag& dag) {
     NodeKey previous{};
     for (uint64_t i = 0; i < level.nodeCount(); ++i) {
       const SymChild* kids = &level.children[level.firstChild[i]];
+      std::array<uint64_t, 8> kidStabs{};  // read once, not once per transform below
       for (int c = 0, n = std::popcount(level.masks[i]); c < n; ++c) {
         referenced[kids[c].node] = true;
-        if (normalizedTransform(kids[c].transform, stabs[l + 1][kids[c].node]) != kids[c].transform)
+        kidStabs[size_t(c)] = stabs[l + 1][kids[c].node];
+        if (normalizedTransform(kids[c].transform, kidStabs[size_t(c)]) != kids[c].transform)
           return at(l, i,
                     "has a child whose transform " + std::to_string(kids[c].transform) +
                         " is not the least that gives that child (the child is "
@@ -710,7 +716,7 @@ SymmetryFault symmetricMinimalityFault(const SymDag& dag) {
       for (int g = 1; g < G; ++g)
         if (tables().mask[g][level.masks[i]] <= level.masks[i] &&
             transformedKey(g, level.masks[i], kids,
-                           [&](int slot) { return stabs[l + 1][kids[slot].node]; }) < own)
+                           [&](int slot) { return kidStabs[size_t(slot)]; }) < own)
           return at(l, i,
                     "is not the least of its class (transform " + std::to_string(g) +
                         " gives a smaller node)");
