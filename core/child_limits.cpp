@@ -1,5 +1,6 @@
 #include "core/child_limits.h"
 
+#include <poll.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -46,10 +47,20 @@ void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
   limitCpuSeconds(cpuSeconds);
 }
 
-ssize_t readFromChild(int fd, void* data, size_t n) {
+ssize_t readFromChild(int fd, void* data, size_t n, const std::function<void()>& whileWaiting) {
   char* p = static_cast<char*>(data);
   size_t done = 0;
   while (done < n) {
+    if (whileWaiting) {
+      struct pollfd ready {
+        fd, POLLIN, 0
+      };
+      const int polled = ::poll(&ready, 1, 100);
+      if (polled == 0 || (polled < 0 && errno == EINTR)) {
+        whileWaiting();
+        continue;
+      }  // bytes, the stream's end or a failure: the read tells
+    }
     const ssize_t r = ::read(fd, p + done, n - done);
     if (r < 0 && errno == EINTR) continue;
     if (r < 0) return -1;

@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 
 namespace svodag {
@@ -31,8 +32,11 @@ void limitCpuSeconds(uint64_t seconds);
 
 // Reads `n` bytes of a reader child's answer from its pipe or socket: the count read, which is
 // `n` unless the stream ended first (the child ended or crashed), or -1 when a read failed
-// (errno says why).
-ssize_t readFromChild(int fd, void* data, size_t n);
+// (errno says why). With `whileWaiting`, each read waits for bytes a tenth of a second at a
+// time and calls it between (it may throw: a build stopped while its child is held, before or
+// in the middle of an answer, kills the child there instead of waiting on it).
+ssize_t readFromChild(int fd, void* data, size_t n,
+                      const std::function<void()>& whileWaiting = nullptr);
 
 // How a reader child that did not exit 0 ended, in words: "the reader ran past its CPU time
 // limit of N s<cpuWhat>: a loop in a corrupt file", "the reader was killed by signal 11

@@ -105,6 +105,7 @@ int main(int argc, char** argv) {
     }
     const int32_t header[4] = {0, image.width, image.height, image.encodedSrgb};
     put(header, sizeof header);
+    svodag::crashPoint("texture-reader-answer");  // tests hold the reader mid-answer
     put(image.rgb, size_t(image.width) * size_t(image.height) * 3 * sizeof(float));
     free(&image);
   }

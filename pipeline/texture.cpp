@@ -1,7 +1,6 @@
 #include "pipeline/texture.h"
 
 #include <fcntl.h>
-#include <poll.h>
 #include <sys/socket.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -162,9 +161,6 @@ struct Decoded {
   std::vector<float> rgb;
 };
 
-// False unless all n bytes came (the stream ended first, or a read failed).
-bool readFully(int fd, void* data, size_t n) { return readFromChild(fd, data, n) == ssize_t(n); }
-
 // The reader module run in a process of its own (formats/texture_reader_main.cpp), started
 // bounded in memory: its libraries, then twice the `budgetBytes` the textures may take (a
 // decoder's copy beside its texels). A decoder that crashes, loops or allocates what a corrupt
@@ -182,20 +178,28 @@ class ReaderProcess {
     const uint64_t addressSpace = kReaderBaseBytes + 2 * std::min(budgetBytes, uint64_t{1} << 60);
     char* const argv[] = {const_cast<char*>(helper_.c_str()), const_cast<char*>(readerPath.c_str()),
                           nullptr};
+    // Its stdout: the build's may be a pipe that its caller reads to the end.
+    const int devNull = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
     const pid_t parent = ::getpid();
-    pid_ = ::fork();
+    pid_ = devNull < 0 ? -1 : ::fork();
     if (pid_ < 0) {
       const int err = errno;
       ::close(pair[0]), ::close(pair[1]);
+      if (devNull >= 0) ::close(devNull);
       throwIoError(helper_, "cannot start the texture reader (fork)", err);
     }
     if (pid_ == 0) {  // async-signal-safe calls only, up to the exec
-      if (::dup2(pair[1], 0) < 0) ::_exit(127);
+      if (::dup2(pair[1], 0) < 0 || ::dup2(devNull, 1) < 0) ::_exit(127);
+      // It holds its socket, stderr (a crashing decoder's last words) and the images it is
+      // handed: none of the descriptors that the build inherited without FD_CLOEXEC (a shell's
+      // redirection, a caller's lock), which it would keep open past their owner's end.
+      ::close_range(3, ~0u, 0);
       limitChild(parent, addressSpace, kReaderCpuFloorSeconds);
       ::execv(helper_.c_str(), argv);
       ::_exit(127);
     }
     ::close(pair[1]);
+    ::close(devNull);
     socket_ = pair[0];
   }
   ReaderProcess(const ReaderProcess&) = delete;
@@ -234,7 +238,19 @@ class ReaderProcess {
     Decoded d;
     bool complete = false;
     std::string fault;
-    if (sent == ssize_t(sizeof request)) waitForAnswer(stop, where);
+    // Each wait for the answer, its first bytes or the rest, looks at `stop`: a decoder caught in
+    // a loop holds the reader until its CPU limit (minutes), a reader stopped mid-answer for
+    // ever, and SIGTERM or Ctrl-C must stop the build now, its work kept. A signal's handler
+    // may run on any of the build's threads, so the wait does not count on being interrupted.
+    const auto cancelIfStopped = [&] {
+      if (!stop.interrupted()) return;
+      end();
+      stop.check("while reading " + where);
+    };
+    // False unless all n bytes came (the stream ended first, or a read failed).
+    const auto readFully = [&](int from, void* data, size_t n) {
+      return readFromChild(from, data, n, cancelIfStopped) == ssize_t(n);
+    };
     if (sent == ssize_t(sizeof request) && readFully(socket_, &d.result, sizeof d.result)) {
       if (d.result == 0) {
         int32_t size[3] = {};
@@ -285,24 +301,6 @@ class ReaderProcess {
     }
     pid_ = -1;
     return status;
-  }
-
-  // Until the reader's answer starts (or its socket ends), looking at `stop` every tenth
-  // of a second: a decoder caught in a loop holds the reader until its CPU limit (minutes),
-  // and SIGTERM or Ctrl-C must stop the build now, its work kept. A signal's handler may run
-  // on any of the build's threads, so the wait does not count on being interrupted by it.
-  void waitForAnswer(const Interrupter& stop, const std::string& where) {
-    struct pollfd answer {
-      socket_, POLLIN, 0
-    };
-    for (;;) {
-      const int ready = ::poll(&answer, 1, 100);
-      if (ready > 0 || (ready < 0 && errno != EINTR)) return;  // the reads that follow tell
-      if (stop.interrupted()) {
-        end();
-        stop.check("while reading " + where);
-      }
-    }
   }
 
   std::string helper_;

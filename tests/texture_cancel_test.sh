@@ -58,6 +58,47 @@ for signal in TERM INT; do
   cmp -s "$work/whole.svdag" "$work/$signal.svdag" || fail "SIG$signal: the resumed build differs"
 done
 
+# Held after the first bytes of its answer (an image's header, its texels
+# not sent: a reader stopped or caught mid-answer): SIGTERM still stops the
+# build at once, where the read of the texels waited on the socket for ever.
+SVODAG_CRASH_AT=texture-reader-answer:1:stop "$svodag" build "$work/m.obj" --depth 6 \
+  --progress none -o "$work/a.svdag" --work "$work/wa" 2>"$work/build.err" &
+b=$!
+pids+=("$b")
+held_reader "$b"
+kill -TERM "$b"
+wait_ended "$b" "the build never stopped on SIGTERM while its reader was held mid-answer"
+code=0
+wait "$b" || code=$?
+[ "$code" = 8 ] || fail "SIGTERM mid-answer: exit $code, expected 8 (cancelled): $(cat "$work/build.err")"
+grep -q "cancelled by SIGTERM while reading .*m.mtl:2: texture .*c.png" "$work/build.err" ||
+  fail "SIGTERM mid-answer: the error does not say where: $(cat "$work/build.err")"
+has_ended "$reader" || fail "SIGTERM mid-answer: the texture reader outlived its build"
+build -o "$work/a.svdag" --work "$work/wa" 2>"$work/build.err" ||
+  fail "mid-answer: the run after the cancel failed: $(cat "$work/build.err")"
+cmp -s "$work/whole.svdag" "$work/a.svdag" || fail "mid-answer: the resumed build differs"
+
+# The reader holds its socket (0), the build's stderr (2: a crashing
+# decoder's last words) and the image it was handed, nothing else: not the
+# build's stdout (a pipe its caller reads to the end) nor a descriptor the
+# build inherited (here 9, as a shell's redirection or a lock would be).
+SVODAG_CRASH_AT=texture-reader-image:1:stop "$svodag" build "$work/m.obj" --depth 6 \
+  --progress none -o "$work/f.svdag" --work "$work/wf" 2>"$work/build.err" \
+  >"$work/build.out" 9>"$work/inherited" &
+b=$!
+pids+=("$b")
+held_reader "$b"
+held=$(cd "/proc/$reader/fd" && for fd in *; do printf '%s=%s\n' "$fd" "$(readlink "$fd")"; done)
+expected="0=socket:
+1=/dev/null
+2=$work/build.err
+3=$work/c.png"
+[ "$(printf '%s\n' "$held" | sed 's/^0=socket:.*/0=socket:/' | sort)" = "$expected" ] ||
+  fail "the held reader's descriptors: $held"
+kill -9 "$b"
+wait "$b" || true
+wait_ended "$reader" "the texture reader outlived its build killed with SIGKILL"
+
 # SIGKILL: the build cannot stop its reader; the kernel does (PR_SET_PDEATHSIG).
 SVODAG_CRASH_AT=texture-reader-image:1:stop "$svodag" build "$work/m.obj" --depth 6 \
   --progress none -o "$work/k.svdag" --work "$work/wk" 2>"$work/build.err" &
