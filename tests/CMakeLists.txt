@@ -100,6 +100,9 @@ add_test(NAME texture_install
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/texture_install_test.sh $<TARGET_FILE:svodag>)
 add_test(NAME texture_cancel
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/texture_cancel_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>)
+# The signal schedules of the attackkill round (docs/robustness.md, "Attack kill").
+add_test(NAME texture_kill_schedules
+  COMMAND ${PROJECT_SOURCE_DIR}/bench/attack/kill/attack_kill.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>)
 add_test(NAME file_changed_while_read
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/file_changed_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_preview
