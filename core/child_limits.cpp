@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 
 #include <csignal>
@@ -45,6 +46,11 @@ void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
   const struct rlimit noCore { 0, 0 };
   ::setrlimit(RLIMIT_CORE, &noCore);
   limitCpuSeconds(cpuSeconds);
+}
+
+void closeInheritedDescriptors(int keep) {
+  if (keep > 3) ::close_range(3, unsigned(keep) - 1, 0);
+  ::close_range(unsigned(std::max(3, keep + 1)), ~0u, 0);
 }
 
 ssize_t readFromChild(int fd, void* data, size_t n, const std::function<void()>& whileWaiting) {

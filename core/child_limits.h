@@ -27,6 +27,12 @@ uint64_t readerCpuSeconds(uint64_t floorSeconds, uint64_t fileBytes, uint64_t me
 // so the parent waits for the child on the thread that forked it). Async-signal-safe.
 void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds);
 
+// In a child, between fork and its work (or exec): every descriptor from 3 up closed but
+// `keep` (-1: none), so that a reader holds none that its parent inherited without FD_CLOEXEC
+// (a shell's redirection, a caller's lock); the caller places 0 to 2 (stdout on /dev/null: its
+// parent's may be a pipe that a caller reads to the end). Async-signal-safe.
+void closeInheritedDescriptors(int keep);
+
 // From here on SIGXCPU ends the process past `seconds` of CPU in all.
 void limitCpuSeconds(uint64_t seconds);
 

@@ -692,6 +692,11 @@ uint64_t mappedBytes() {
   // A corrupt size fails an allocation here instead of growing past the limit.
   // A loop ends at SIGXCPU, without a core file.
   limitChild(parent, mappedBytes() + memoryLimit, cpuSeconds);
+  // It holds its pipe, stderr and /dev/null as stdin and stdout: nothing the import inherited.
+  if (fd < 3) fd = ::fcntl(fd, F_DUPFD_CLOEXEC, 3);
+  const int devNull = ::open("/dev/null", O_RDWR | O_CLOEXEC);
+  if (fd < 0 || devNull < 0 || ::dup2(devNull, 0) < 0 || ::dup2(devNull, 1) < 0) ::_exit(127);
+  closeInheritedDescriptors(fd);
   PipeWriter out(fd);
   int kind = 0;
   int systemError = 0;

@@ -190,10 +190,7 @@ class ReaderProcess {
     }
     if (pid_ == 0) {  // async-signal-safe calls only, up to the exec
       if (::dup2(pair[1], 0) < 0 || ::dup2(devNull, 1) < 0) ::_exit(127);
-      // It holds its socket, stderr (a crashing decoder's last words) and the images it is
-      // handed: none of the descriptors that the build inherited without FD_CLOEXEC (a shell's
-      // redirection, a caller's lock), which it would keep open past their owner's end.
-      ::close_range(3, ~0u, 0);
+      closeInheritedDescriptors(-1);  // its socket, stderr and the images it is handed
       limitChild(parent, addressSpace, kReaderCpuFloorSeconds);
       ::execv(helper_.c_str(), argv);
       ::_exit(127);

@@ -27,4 +27,24 @@ for point in vdb-grids-read vdb-voxels; do
     "$work/err" || fail "$point: its message: $(cat "$work/err")"
   [ ! -e "$work/out.svdag" ] || fail "$point: an output was written"
 done
+
+# The reader child holds the pipe of its answer, stderr and /dev/null as
+# stdin and stdout, nothing else: not a descriptor the import inherited
+# without FD_CLOEXEC (9 here, as a shell's redirection or a caller's lock
+# would be), which it kept open past its owner's end.
+SVODAG_CRASH_AT=vdb-grids-read:1:stop "$svodag" import --vdb "$work/in.vdb" -o "$work/held.svdag" \
+  --memory 16M 2>"$work/err" >"$work/out" 9>"$work/inherited" &
+import=$!
+pids+=("$import")
+has_child_of() { reader=$(pgrep -P "$1" || true); [ -n "$reader" ]; }
+wait_until "the import started no reader" has_child_of "$import"
+wait_stopped "$reader" "the OpenVDB reader" "$work/err"
+held=$(cd "/proc/$reader/fd" && for fd in *; do printf '%s=%s\n' "$fd" "$(readlink "$fd")"; done)
+[ "$(printf '%s\n' "$held" | sed 's/^[0-9]*=pipe:.*/pipe/' | sort)" = "0=/dev/null
+1=/dev/null
+2=$work/err
+pipe" ] || fail "the held OpenVDB reader's descriptors: $held"
+kill -9 "$import"
+wait "$import" || true
+wait_ended "$reader" "the OpenVDB reader outlived its import killed with SIGKILL"
 echo "vdb_loop_test: ok"
