@@ -6,8 +6,10 @@
 # and a build killed with SIGKILL (a time limit, the server stopped) takes
 # the reader with it, which ran on orphaned to its own limits. The reader is
 # held at its crash point (SVODAG_CRASH_AT=texture-reader-image:1:stop) as a
-# decoder caught in a corrupt image would be. Through svodag-serve: a
-# DELETE of such a job ends its build, and the job's worker takes the next.
+# decoder caught in a corrupt image would be, or after its answer's header
+# (texture-reader-answer); the held reader's descriptors are listed. Through
+# svodag-serve: a DELETE of such a job ends its build, and the job's worker
+# takes the next.
 #   tests/texture_cancel_test.sh SVODAG SVODAG_SERVE
 set -euo pipefail
 svodag=$1
@@ -33,50 +35,34 @@ held_reader() { # BUILD: its reader, stopped at the crash point
 }
 
 # SIGTERM to the build alone (svodag-serve's DELETE); SIGINT to its whole
-# process group, the reader in it (Ctrl-C at a terminal). The build runs in
+# process group, the reader in it (Ctrl-C at a terminal). The reader held
+# before it decodes, and (texture-reader-answer) after the first bytes of its
+# answer, the texels not sent (a reader stopped or caught mid-answer), where
+# the read of the texels waited on the socket for ever. The build runs in
 # a group of its own (setsid), with SIGINT not ignored (a script's
 # background job ignores it).
-for signal in TERM INT; do
-  SVODAG_CRASH_AT=texture-reader-image:1:stop setsid env --default-signal=INT \
+for case in TERM:image INT:image TERM:answer; do
+  signal=${case%:*} point=texture-reader-${case#*:} name=${case/:/-}
+  SVODAG_CRASH_AT=$point:1:stop setsid env --default-signal=INT \
     "$svodag" build "$work/m.obj" --depth 6 --threads 2 --progress none \
-    -o "$work/$signal.svdag" --work "$work/w$signal" 2>"$work/build.err" &
+    -o "$work/$name.svdag" --work "$work/w$name" 2>"$work/build.err" &
   b=$!
   pids+=("$b")
   held_reader "$b"
   if [ "$signal" = TERM ]; then kill -TERM "$b"; else kill -INT -- -"$b"; fi
-  wait_ended "$b" "the build never stopped on SIG$signal while its reader was held"
+  wait_ended "$b" "the build never stopped on SIG$signal while its reader was held at $point"
   code=0
   wait "$b" || code=$?
-  [ "$code" = 8 ] || fail "SIG$signal while the reader was held: exit $code, expected 8 (cancelled): $(cat "$work/build.err")"
+  [ "$code" = 8 ] || fail "SIG$signal at $point while the reader was held: exit $code, expected 8 (cancelled): $(cat "$work/build.err")"
   grep -q "cancelled by SIG$signal while reading .*m.mtl:2: texture .*c.png" "$work/build.err" ||
-    fail "SIG$signal: the error does not say the build was cancelled at the texture: $(cat "$work/build.err")"
-  has_ended "$reader" || fail "SIG$signal: the texture reader outlived its build"
-  [ ! -e "$work/$signal.svdag" ] || fail "SIG$signal: a DAG was written"
+    fail "SIG$signal at $point: the error does not say the build was cancelled at the texture: $(cat "$work/build.err")"
+  has_ended "$reader" || fail "SIG$signal at $point: the texture reader outlived its build"
+  [ ! -e "$work/$name.svdag" ] || fail "SIG$signal at $point: a DAG was written"
   # The work kept resumes to the bytes of a build never interrupted.
-  build -o "$work/$signal.svdag" --work "$work/w$signal" 2>"$work/build.err" ||
-    fail "SIG$signal: the run after the cancel failed: $(cat "$work/build.err")"
-  cmp -s "$work/whole.svdag" "$work/$signal.svdag" || fail "SIG$signal: the resumed build differs"
+  build -o "$work/$name.svdag" --work "$work/w$name" 2>"$work/build.err" ||
+    fail "SIG$signal at $point: the run after the cancel failed: $(cat "$work/build.err")"
+  cmp -s "$work/whole.svdag" "$work/$name.svdag" || fail "SIG$signal at $point: the resumed build differs"
 done
-
-# Held after the first bytes of its answer (an image's header, its texels
-# not sent: a reader stopped or caught mid-answer): SIGTERM still stops the
-# build at once, where the read of the texels waited on the socket for ever.
-SVODAG_CRASH_AT=texture-reader-answer:1:stop "$svodag" build "$work/m.obj" --depth 6 \
-  --progress none -o "$work/a.svdag" --work "$work/wa" 2>"$work/build.err" &
-b=$!
-pids+=("$b")
-held_reader "$b"
-kill -TERM "$b"
-wait_ended "$b" "the build never stopped on SIGTERM while its reader was held mid-answer"
-code=0
-wait "$b" || code=$?
-[ "$code" = 8 ] || fail "SIGTERM mid-answer: exit $code, expected 8 (cancelled): $(cat "$work/build.err")"
-grep -q "cancelled by SIGTERM while reading .*m.mtl:2: texture .*c.png" "$work/build.err" ||
-  fail "SIGTERM mid-answer: the error does not say where: $(cat "$work/build.err")"
-has_ended "$reader" || fail "SIGTERM mid-answer: the texture reader outlived its build"
-build -o "$work/a.svdag" --work "$work/wa" 2>"$work/build.err" ||
-  fail "mid-answer: the run after the cancel failed: $(cat "$work/build.err")"
-cmp -s "$work/whole.svdag" "$work/a.svdag" || fail "mid-answer: the resumed build differs"
 
 # The reader holds its socket (0), the build's stderr (2: a crashing
 # decoder's last words) and the image it was handed, nothing else: not the
