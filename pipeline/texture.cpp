@@ -186,7 +186,10 @@ class ReaderProcess {
       const int err = errno;
       ::close(pair[0]), ::close(pair[1]);
       if (devNull >= 0) ::close(devNull);
-      throwIoError(helper_, "cannot start the texture reader (fork)", err);
+      throwIoError(helper_,
+                   std::string("cannot start the texture reader (") +
+                       (devNull < 0 ? "/dev/null" : "fork") + ")",
+                   err);
     }
     if (pid_ == 0) {  // async-signal-safe calls only, up to the exec
       if (::dup2(pair[1], 0) < 0 || ::dup2(devNull, 1) < 0) ::_exit(127);
