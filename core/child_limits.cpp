@@ -42,7 +42,14 @@ void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
   if (::getppid() != parent) ::_exit(1);  // it ended before the signal was asked for
   const struct rlimit addressSpace { rlim_t(addressSpaceBytes), rlim_t(addressSpaceBytes) };
   ::setrlimit(RLIMIT_AS, &addressSpace);
+  // The signals its limits are told by, whatever the parent did with them: a caller that
+  // blocks or ignores them (one that takes its signals by signalfd) passes that on across
+  // fork and exec, and a reader caught in a loop then spun for ever.
   ::signal(SIGXCPU, SIG_DFL);
+  ::signal(SIGALRM, SIG_DFL);
+  sigset_t none;
+  sigemptyset(&none);
+  ::sigprocmask(SIG_SETMASK, &none, nullptr);
   const struct rlimit noCore { 0, 0 };
   ::setrlimit(RLIMIT_CORE, &noCore);
   limitCpuSeconds(cpuSeconds);

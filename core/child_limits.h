@@ -20,8 +20,9 @@ uint64_t cpuFloorSeconds(const char* variable, uint64_t fallback);
 uint64_t readerCpuSeconds(uint64_t floorSeconds, uint64_t fileBytes, uint64_t memoryBytes);
 
 // In a child, between fork and its work (or exec): at most `addressSpaceBytes` of address
-// space (a corrupt size fails an allocation instead of growing past it), SIGXCPU (not ignored,
-// whatever the parent does) past `cpuSeconds` of CPU, no core file; and SIGKILL when its
+// space (a corrupt size fails an allocation instead of growing past it), SIGXCPU past
+// `cpuSeconds` of CPU and SIGALRM at its alarm (neither ignored nor blocked, whatever the
+// parent does: no signal is blocked), no core file; and SIGKILL when its
 // `parent` (getpid() before the fork) ends, so a build killed with SIGKILL leaves no reader
 // running on to its own limits (PR_SET_PDEATHSIG: it is the forking thread's end that counts,
 // so the parent waits for the child on the thread that forked it). Async-signal-safe.

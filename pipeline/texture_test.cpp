@@ -1,6 +1,7 @@
 // Textures read through the module under hostile images: values that are no
 // colour are the image's fault, named with the texel.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <OpenImageIO/imageio.h>
@@ -384,6 +385,33 @@ TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
     error = e.what();
   }
   ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
+  EXPECT_EQ(error, "m.mtl:4: texture " + dds +
+                       ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
+                       "corrupt file");
+}
+
+// The same loop read by a thread that blocks SIGXCPU and SIGALRM (a program that takes its
+// signals by signalfd): the reader inherited the mask across fork and exec, its CPU and wall
+// limits never came, and it spun for ever.
+TEST(TextureAttack, ADecoderThatLoopsIsEndedWhateverSignalsTheBuildBlocks) {
+  const testing::ScratchDir dir("svodag-texmask");
+  const std::string dds = dir.file("t.dds");
+  std::ofstream(dds, std::ios::binary) << rgbaDds(4, 4, 0, 1, /*blueMask=*/0);
+  sigset_t limits, before;
+  sigemptyset(&limits);
+  sigaddset(&limits, SIGXCPU);
+  sigaddset(&limits, SIGALRM);
+  ASSERT_EQ(::pthread_sigmask(SIG_BLOCK, &limits, &before), 0);
+  ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
+  std::string error = "no error";
+  try {
+    readTextures({TextureRef{dds, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
+                 TextureBudget{uint64_t{16} << 20, ""});
+  } catch (const Error& e) {
+    error = e.what();
+  }
+  ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
+  ::pthread_sigmask(SIG_SETMASK, &before, nullptr);
   EXPECT_EQ(error, "m.mtl:4: texture " + dds +
                        ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
                        "corrupt file");

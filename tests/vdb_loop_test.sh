@@ -28,6 +28,23 @@ for point in vdb-grids-read vdb-voxels; do
   [ ! -e "$work/out.svdag" ] || fail "$point: an output was written"
 done
 
+# The same loop under a caller that blocks SIGXCPU and SIGALRM (a program
+# that takes its signals by signalfd; the mask is inherited across fork and
+# exec): the reader's own limits still end it, where it spun for ever.
+SVODAG_VDB_CPU_SECONDS=1 SVODAG_CRASH_AT=vdb-grids-read:1:spin python3 -c '
+import os, signal, sys
+signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU, signal.SIGALRM})
+os.execv(sys.argv[1], sys.argv[1:])' "$svodag" import --vdb "$work/in.vdb" -o "$work/masked.svdag" \
+  --memory 16M 2>"$work/err" &
+import=$!
+pids+=("$import")
+wait_ended "$import" "the import under a blocked SIGXCPU never ended: its reader spins on"
+rc=0
+wait "$import" || rc=$?
+[ "$rc" = 3 ] || fail "blocked SIGXCPU: the import exited $rc, expected 3: $(cat "$work/err")"
+grep -q "the reader ran past its CPU time limit of 2 s" "$work/err" ||
+  fail "blocked SIGXCPU: its message: $(cat "$work/err")"
+
 # The reader child holds the pipe of its answer, stderr and /dev/null as
 # stdin and stdout, nothing else: not a descriptor the import inherited
 # without FD_CLOEXEC (9 here, as a shell's redirection or a caller's lock
