@@ -60,6 +60,16 @@ void closeInheritedDescriptors(int keep) {
   ::close_range(unsigned(std::max(3, keep + 1)), ~0u, 0);
 }
 
+void keepChildStatuses() {
+  struct sigaction now {};
+  if (::sigaction(SIGCHLD, nullptr, &now) != 0) return;
+  if (now.sa_handler != SIG_IGN && !(now.sa_flags & SA_NOCLDWAIT)) return;
+  struct sigaction byDefault {};
+  byDefault.sa_handler = SIG_DFL;
+  sigemptyset(&byDefault.sa_mask);
+  ::sigaction(SIGCHLD, &byDefault, nullptr);
+}
+
 ssize_t readFromChild(int fd, void* data, size_t n, const std::function<void()>& whileWaiting) {
   char* p = static_cast<char*>(data);
   size_t done = 0;

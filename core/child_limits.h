@@ -34,6 +34,12 @@ void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds);
 // parent's may be a pipe that a caller reads to the end). Async-signal-safe.
 void closeInheritedDescriptors(int keep);
 
+// In the parent, before it starts a child whose wait status it reads: SIGCHLD to its default
+// if it was ignored (SIG_IGN passes across exec from whoever started this process), where
+// the kernel reaped each child itself and waitpid found no status: a reader killed by a signal
+// read as "exit status 0", a build killed by the service's time limit as one that succeeded.
+void keepChildStatuses();
+
 // From here on SIGXCPU ends the process past `seconds` of CPU in all.
 void limitCpuSeconds(uint64_t seconds);
 

@@ -775,6 +775,7 @@ ImportedVolume importVdb(const std::string& path, const std::optional<std::strin
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0)
     throwIoError(path, "cannot start the OpenVDB reader (pipe)", errno);
+  keepChildStatuses();
   const pid_t parent = ::getpid();
   const pid_t child = ::fork();
   if (child < 0) {

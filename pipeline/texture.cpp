@@ -180,6 +180,7 @@ class ReaderProcess {
                           nullptr};
     // Its stdout: the build's may be a pipe that its caller reads to the end.
     const int devNull = ::open("/dev/null", O_WRONLY | O_CLOEXEC);
+    keepChildStatuses();
     const pid_t parent = ::getpid();
     pid_ = devNull < 0 ? -1 : ::fork();
     if (pid_ < 0) {

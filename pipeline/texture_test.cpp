@@ -391,9 +391,10 @@ TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
 }
 
 // The same loop read by a thread that blocks SIGXCPU and SIGALRM (a program that takes its
-// signals by signalfd): the reader inherited the mask across fork and exec, its CPU and wall
-// limits never came, and it spun for ever.
-TEST(TextureAttack, ADecoderThatLoopsIsEndedWhateverSignalsTheBuildBlocks) {
+// signals by signalfd), in a process that ignores SIGCHLD (as whoever started it may have,
+// across exec): the reader inherited the mask across fork and exec, its CPU and wall limits
+// never came, and it spun for ever; and its end, reaped by the kernel, read "exit status 0".
+TEST(TextureAttack, ADecoderThatLoopsIsEndedWhateverSignalStateTheBuildHas) {
   const testing::ScratchDir dir("svodag-texmask");
   const std::string dds = dir.file("t.dds");
   std::ofstream(dds, std::ios::binary) << rgbaDds(4, 4, 0, 1, /*blueMask=*/0);
@@ -402,6 +403,10 @@ TEST(TextureAttack, ADecoderThatLoopsIsEndedWhateverSignalsTheBuildBlocks) {
   sigaddset(&limits, SIGXCPU);
   sigaddset(&limits, SIGALRM);
   ASSERT_EQ(::pthread_sigmask(SIG_BLOCK, &limits, &before), 0);
+  struct sigaction ignore {
+  }, child{};
+  ignore.sa_handler = SIG_IGN;
+  ASSERT_EQ(::sigaction(SIGCHLD, &ignore, &child), 0);
   ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
   std::string error = "no error";
   try {
@@ -412,6 +417,7 @@ TEST(TextureAttack, ADecoderThatLoopsIsEndedWhateverSignalsTheBuildBlocks) {
   }
   ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
   ::pthread_sigmask(SIG_SETMASK, &before, nullptr);
+  ::sigaction(SIGCHLD, &child, nullptr);
   EXPECT_EQ(error, "m.mtl:4: texture " + dds +
                        ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
                        "corrupt file");

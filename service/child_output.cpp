@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdint>
 
+#include "core/child_limits.h"
 #include "core/error.h"
 
 namespace svodag {
@@ -23,6 +24,7 @@ Child startChild(const std::vector<std::string>& args, const std::string& what, 
   argv.push_back(nullptr);
   int pipeFds[2];
   if (::pipe2(pipeFds, O_CLOEXEC) != 0) throwIoError(what, "cannot make a pipe", errno);
+  keepChildStatuses();
   const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
   if (pid < 0) {

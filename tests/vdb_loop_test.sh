@@ -30,10 +30,13 @@ done
 
 # The same loop under a caller that blocks SIGXCPU and SIGALRM (a program
 # that takes its signals by signalfd; the mask is inherited across fork and
-# exec): the reader's own limits still end it, where it spun for ever.
+# exec) and ignores SIGCHLD (inherited across exec): the reader's own limits
+# still end it, where it spun for ever, and its end is told, where the
+# kernel reaped it and the import said "the reader's output broke off: ".
 SVODAG_VDB_CPU_SECONDS=1 SVODAG_CRASH_AT=vdb-grids-read:1:spin python3 -c '
 import os, signal, sys
 signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGXCPU, signal.SIGALRM})
+signal.signal(signal.SIGCHLD, signal.SIG_IGN)
 os.execv(sys.argv[1], sys.argv[1:])' "$svodag" import --vdb "$work/in.vdb" -o "$work/masked.svdag" \
   --memory 16M 2>"$work/err" &
 import=$!

@@ -122,6 +122,10 @@ submit() {
   expect 202 POST /v1/builds -H "Content-Type: application/json" -d '{"input": "m.obj", "depth": 6}'
   sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body"
 }
+job_ended() {
+  expect 200 GET "/v1/builds/$1"
+  grep -q '"state":"\(failed\|done\|cancelled\)"' "$work/body"
+}
 job_build() {
   build=$(pgrep -f -- "--work $root/.work/$1 " || true)
   [ -n "$build" ] && return 0
@@ -191,4 +195,20 @@ zombies=$(ps -eo stat=,ppid= | awk -v p="$pid" '$1 ~ /^Z/ && $2 == p' | wc -l)
 [ "$zombies" = 0 ] || fail "$zombies zombies of the server"
 echo "held: 8 jobs cancelled with their readers held: server fds $fds_before -> $fds_after, no child, no zombie, work dirs: $(ls "$root/.work" 2>/dev/null | wc -l), uploads: $(ls -A "$root/.uploads" 2>/dev/null | wc -l)"
 stop_server
+
+# 10. svodag-serve started by a parent that ignores SIGCHLD (inherited
+# across exec): a build killed by a signal is a failed job, where the
+# kernel reaped it, waitpid found no status and the job was "done".
+real_serve=$serve
+serve=$work/serve-ignoring-sigchld
+printf '#!/bin/sh\nexec python3 -c %s "$@"\n' \
+  "'import os, signal, sys; signal.signal(signal.SIGCHLD, signal.SIG_IGN); os.execv(sys.argv[1], sys.argv[1:])' $real_serve" >"$serve"
+chmod +x "$serve"
+SVODAG_CRASH_AT=tile-built:1:kill start_server --root "$root" --inputs "$inputs" --max-builds 1 --build-threads 1
+job=$(submit)
+wait_until "job $job never ended" job_ended "$job"
+grep -q '"state":"failed"' "$work/body" || fail "a build killed by SIGKILL under an ignored SIGCHLD: $(cat "$work/body")"
+stop_server
+serve=$real_serve
+echo "fixed: svodag-serve under an ignored SIGCHLD: a killed build is a failed job"
 echo "$test_name: ok"
