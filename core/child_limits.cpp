@@ -1,10 +1,12 @@
 #include "core/child_limits.h"
 
+#include <poll.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 
 #include <csignal>
@@ -40,16 +42,48 @@ void limitChild(pid_t parent, uint64_t addressSpaceBytes, uint64_t cpuSeconds) {
   if (::getppid() != parent) ::_exit(1);  // it ended before the signal was asked for
   const struct rlimit addressSpace { rlim_t(addressSpaceBytes), rlim_t(addressSpaceBytes) };
   ::setrlimit(RLIMIT_AS, &addressSpace);
+  // The signals its limits are told by, whatever the parent did with them: a caller that
+  // blocks or ignores them (one that takes its signals by signalfd) passes that on across
+  // fork and exec, and a reader caught in a loop then spun for ever.
   ::signal(SIGXCPU, SIG_DFL);
+  ::signal(SIGALRM, SIG_DFL);
+  sigset_t none;
+  sigemptyset(&none);
+  ::sigprocmask(SIG_SETMASK, &none, nullptr);
   const struct rlimit noCore { 0, 0 };
   ::setrlimit(RLIMIT_CORE, &noCore);
   limitCpuSeconds(cpuSeconds);
 }
 
-ssize_t readFromChild(int fd, void* data, size_t n) {
+void closeInheritedDescriptors(int keep) {
+  if (keep > 3) ::close_range(3, unsigned(keep) - 1, 0);
+  ::close_range(unsigned(std::max(3, keep + 1)), ~0u, 0);
+}
+
+void keepChildStatuses() {
+  struct sigaction now {};
+  if (::sigaction(SIGCHLD, nullptr, &now) != 0) return;
+  if (now.sa_handler != SIG_IGN && !(now.sa_flags & SA_NOCLDWAIT)) return;
+  struct sigaction byDefault {};
+  byDefault.sa_handler = SIG_DFL;
+  sigemptyset(&byDefault.sa_mask);
+  ::sigaction(SIGCHLD, &byDefault, nullptr);
+}
+
+ssize_t readFromChild(int fd, void* data, size_t n, const std::function<void()>& whileWaiting) {
   char* p = static_cast<char*>(data);
   size_t done = 0;
   while (done < n) {
+    if (whileWaiting) {
+      struct pollfd ready {
+        fd, POLLIN, 0
+      };
+      const int polled = ::poll(&ready, 1, 100);
+      if (polled == 0 || (polled < 0 && errno == EINTR)) {
+        whileWaiting();
+        continue;
+      }  // bytes, the stream's end or a failure: the read tells
+    }
     const ssize_t r = ::read(fd, p + done, n - done);
     if (r < 0 && errno == EINTR) continue;
     if (r < 0) return -1;
