@@ -25,22 +25,6 @@ namespace svodag::detail {
 
 // The 48 transforms' actions by table: a stored mask of octants moved, the
 // stored octant a real one comes from, composition.
-// A reflection of a 4x4x4 brick by swaps of bit blocks: mirroring axis a
-// flips the voxel's coordinate bits a and a + 3 of its bit index (Morton
-// order), and flipping index bit k swaps blocks of 2^k bits.
-inline uint64_t reflectBrick(int reflections, uint64_t brick) {
-  constexpr uint64_t kLow[6] = {0x5555555555555555ull, 0x3333333333333333ull,
-                                0x0f0f0f0f0f0f0f0full, 0x00ff00ff00ff00ffull,
-                                0x0000ffff0000ffffull, 0x00000000ffffffffull};
-  // Selected, not branched on: the transforms along rays are unpredictable.
-  for (int k = 0; k < 6; ++k) {
-    const uint64_t swapped = (brick & kLow[k]) << (1 << k) | (brick >> (1 << k) & kLow[k]);
-    const uint64_t take = uint64_t{0} - uint64_t(reflections >> (k % 3) & 1);
-    brick = (swapped & take) | (brick & ~take);
-  }
-  return brick;
-}
-
 struct CompactTransformTables {
   std::array<std::array<uint8_t, 256>, 48> moveMask{};
   std::array<std::array<uint8_t, 8>, 48> octantTo{}, octantFrom{};
@@ -65,63 +49,20 @@ struct CompactTransformTables {
           t.moveHeaderByte[g][half][b] =
               t.moveMask[g][CompactLevelView::childMask(uint32_t(b) << (8 * half))];
     }
-    t.findPermutationSwaps();
     return t;
   }
-  // transformBrick by swaps of bits: the axis permutation (as found at
-  // construction), then the reflections.
+  // transformBrick a group at a time: stored group s (byte s) goes to real
+  // octant octantTo[g][s], its voxels moved as a mask of octants is: eight
+  // independent lookups (bit swaps, four for the axis permutation and six
+  // for the reflections, were a chain of about 40 dependent operations,
+  // 2.5 times as long).
   uint64_t moveBrick(int g, uint64_t brick) const {
-    for (const DeltaSwap& swap : permutationSwaps[size_t(g >> 3)]) {
-      const uint64_t t = ((brick >> swap.shift) ^ brick) & swap.lower;
-      brick ^= t ^ (t << swap.shift);
-    }
-    return reflectBrick(g & 7, brick);
-  }
-  // Swaps the bits at `lower` with those `shift` above them (none: lower 0).
-  struct DeltaSwap {
-    uint64_t lower = 0;
-    int shift = 0;
-  };
-  // Per axis permutation: swapping two axes swaps two pairs of bits of the
-  // bit index (coordinate bits a and a + 3); two axis swaps make any
-  // permutation, so four delta swaps.
-  std::array<std::array<DeltaSwap, 4>, 6> permutationSwaps{};
-  static std::array<DeltaSwap, 2> swapAxes(int a, int b) {
-    std::array<DeltaSwap, 2> out{};
-    for (int k = 0; k < 2; ++k) {
-      const int i = a + 3 * k, j = b + 3 * k;  // index bits, i < j
-      for (int p = 0; p < 64; ++p)
-        if ((p >> i & 1) && !(p >> j & 1)) out[size_t(k)].lower |= uint64_t{1} << p;
-      out[size_t(k)].shift = (1 << j) - (1 << i);
-    }
-    return out;
-  }
-  // The sequence of at most two axis swaps that moves every voxel as
-  // transformBrick(8 * p) does.
-  void findPermutationSwaps() {
-    const std::array<std::array<int, 2>, 4> choices = {
-        {{0, 0}, {0, 1}, {0, 2}, {1, 2}}};  // {0, 0}: none
-    auto find = [&](int p) {
-      for (const auto& first : choices)
-        for (const auto& second : choices) {
-          std::array<DeltaSwap, 4> swaps{};
-          if (first[0] != first[1]) {
-            const auto pair = swapAxes(first[0], first[1]);
-            swaps[0] = pair[0], swaps[1] = pair[1];
-          }
-          if (second[0] != second[1]) {
-            const auto pair = swapAxes(second[0], second[1]);
-            swaps[2] = pair[0], swaps[3] = pair[1];
-          }
-          permutationSwaps[size_t(p)] = swaps;
-          bool same = true;
-          for (int bit = 0; bit < 64 && same; ++bit)
-            same =
-                moveBrick(8 * p, uint64_t{1} << bit) == transformBrick(8 * p, uint64_t{1} << bit);
-          if (same) return;
-        }
-    };
-    for (int p = 0; p < 6; ++p) find(p);
+    const auto& move = moveMask[size_t(g)];
+    const auto& to = octantTo[size_t(g)];
+    uint64_t moved = 0;
+    for (int s = 0; s < 8; ++s)
+      moved |= uint64_t(move[brick >> (8 * s) & 0xff]) << (8 * to[size_t(s)]);
+    return moved;
   }
 };
 
