@@ -73,7 +73,7 @@ class CompactLevelView {
         transformBits_(level[3] == 8 ? 3 : 6) {
     const std::array<uint8_t, 4> width = {0, level[0], level[1],
                                           follows_ ? uint8_t(transformBits_) : level[2]};
-    fillWidths(width, widthsOf_);
+    fillOffsets(width, offsetsOf_);
     for (int code = 1; code < 4; ++code) {
       width_[code] = width[code];
       valueMask_[code] = width[code] >= 64 ? ~uint64_t{0} : (uint64_t{1} << width[code]) - 1;
@@ -88,8 +88,8 @@ class CompactLevelView {
       belowBase_ = below.data() + compact::kLevelPrefixBytes;
       belowSize_ = below.size() - compact::kLevelPrefixBytes;
       const bool belowFollows = below[compact::kLayoutByte] == compact::kLayoutFollows;
-      fillWidths({0, below[0], below[1], belowFollows ? uint8_t(transformBits_) : below[2]},
-                 belowWidthsOf_);
+      fillOffsets({0, below[0], below[1], belowFollows ? uint8_t(transformBits_) : below[2]},
+                  belowOffsetsOf_);
     }
   }
   uint64_t size() const { return size_; }  // bytes of nodes
@@ -123,8 +123,7 @@ class CompactLevelView {
   }
   // The bits octant `octant`'s code stores (a follows child: its transform alone).
   uint64_t stored(uint64_t node, uint32_t header, int octant) const {
-    const uint32_t before = header & ((1u << (2 * octant)) - 1);
-    return bitsAt(8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8],
+    return bitsAt(8 * node + 16 + offsetOf(offsetsOf_, header, octant),
                   int(header >> (2 * octant) & 3));
   }
   // A follows child's position: the end of the earlier sibling's child that
@@ -142,8 +141,7 @@ class CompactLevelView {
     if ((note & 1) && int(note >> 1 & 7) < octant)
       from = int(note >> 1 & 7) + 1, furthest = note >> 4;
     bool any = from > 0;
-    const uint32_t before = header & ((1u << (2 * from)) - 1);
-    uint64_t bit = 8 * node + 16 + widthsOf_[before & 0xff] + widthsOf_[before >> 8];
+    uint64_t bit = 8 * node + 16 + offsetOf(offsetsOf_, header, from);
     for (int o = from; o < octant; ++o) {
       const int code = int(header >> (2 * o) & 3);
       if (code == followsCode_) {
@@ -163,11 +161,25 @@ class CompactLevelView {
   }
 
  private:
-  static void fillWidths(const std::array<uint8_t, 4>& width, std::array<uint16_t, 256>& out) {
+  // Per header byte (4 octants' codes), the bit offsets of their references
+  // from the byte's first: field p (9 bits from bit 9p, p = 0..4) holds the
+  // widths of codes 0..p-1. The lookup depends on the header alone, not on
+  // the octant the walk takes, so it is done before the octant is known; the
+  // octant only picks a field (the bits before a code were two lookups of
+  // the header masked to the codes before it).
+  using ByteOffsets = std::array<uint64_t, 256>;
+  static void fillOffsets(const std::array<uint8_t, 4>& width, ByteOffsets& out) {
     for (int b = 0; b < 256; ++b) {
-      out[b] = 0;
-      for (int o = 0; o < 4; ++o) out[b] = uint16_t(out[b] + width[b >> (2 * o) & 3]);
+      uint64_t bits = 0, fields = 0;
+      for (int p = 0; p < 4; ++p) fields |= (bits += width[b >> (2 * p) & 3]) << (9 * (p + 1));
+      out[size_t(b)] = fields;
     }
+  }
+  // The bits of the references before octant `octant`'s (0..8; 8: all).
+  static uint64_t offsetOf(const ByteOffsets& offsets, uint32_t header, int octant) {
+    const int low = octant < 4 ? octant : 4, high = octant < 4 ? 0 : octant - 4;
+    return (offsets[header & 0xff] >> (9 * low) & 511) +
+           (offsets[header >> 8 & 0xff] >> (9 * high) & 511);
   }
   // The `code`'s bits from bit `bit` of the nodes.
   uint64_t bitsAt(uint64_t bit, int code) const {
@@ -197,7 +209,7 @@ class CompactLevelView {
     const uint32_t h = position + 2 <= belowSize_ ? uint32_t(belowBase_[position]) |
                                                         uint32_t(belowBase_[position + 1]) << 8
                                                   : 0;
-    return (16 + uint64_t(belowWidthsOf_[h & 0xff]) + belowWidthsOf_[h >> 8] + 7) / 8;
+    return (16 + offsetOf(belowOffsetsOf_, h, 8) + 7) / 8;
   }
   // The 4 octants of a header byte that hold a child.
   static constexpr std::array<uint8_t, 256> kOctantsOfByte = [] {
@@ -211,16 +223,16 @@ class CompactLevelView {
   int group_ = 0, rootTransform_ = 0;
   bool follows_ = false;
   int transformBits_ = 6;
-  int followsCode_ = 4;                   // 3 in layout 1; no code is 4
-  bool straddles_ = false;                // a reference may reach a ninth byte
-  std::array<uint16_t, 256> widthsOf_{};  // bits of the references of a header byte's 4 codes
+  int followsCode_ = 4;     // 3 in layout 1; no code is 4
+  bool straddles_ = false;  // a reference may reach a ninth byte
+  ByteOffsets offsetsOf_{};
   std::array<uint8_t, 4> width_{};
   std::array<uint64_t, 4> valueMask_{};
   // The level below, for follows children.
   const uint8_t* belowBase_ = nullptr;
   uint64_t belowSize_ = 0;  // bytes of nodes, or leaves
   bool belowLeaves_ = false;
-  std::array<uint16_t, 256> belowWidthsOf_{};
+  ByteOffsets belowOffsetsOf_{};
 };
 
 // Views of every interior level of `levels` (root first, leaves last), each
