@@ -46,9 +46,9 @@ std::string rgbaDds(uint32_t width, uint32_t height, uint32_t slices, uint32_t f
 }
 
 // The Error(Input) of reading `path` as the texture of "m.mtl:4", or "no error".
-std::string inputError(const std::string& path) {
+std::string inputError(const std::string& path, const TextureBudget& budget = {}) {
   try {
-    readTextures({TextureRef{path, "m.mtl:4"}}, SVODAG_TEXTURE_READER);
+    readTextures({TextureRef{path, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "", budget);
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::Input);
     return e.what();
@@ -313,14 +313,8 @@ TEST(TextureAttack, ADecoderAllocatingWhatAHeaderSaysIsBoundedInItsOwnProcess) {
   std::ofstream(exr, std::ios::binary | std::ios::trunc) << bytes;
   ASSERT_TRUE(resetPeakResident());
   const uint64_t before = peakResident();
-  try {
-    readTextures({TextureRef{exr, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
-                 TextureBudget{uint64_t{16} << 20, ""});
-    ADD_FAILURE() << "read";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Input);
-    EXPECT_EQ(std::string(e.what()).rfind("m.mtl:4: texture " + exr + ": ", 0), 0u) << e.what();
-  }
+  const std::string error = inputError(exr, TextureBudget{uint64_t{16} << 20, ""});
+  EXPECT_EQ(error.rfind("m.mtl:4: texture " + exr + ": ", 0), 0u) << error;
   EXPECT_LT(peakResident() - std::min(before, peakResident()), uint64_t{256} << 20);
 }
 
@@ -354,17 +348,10 @@ TEST(TextureAttack, ATileLargerThanTheImageIsRefusedItsMemoryBounded) {
   }
   ASSERT_EQ(patched, 2);
   std::ofstream(tif, std::ios::binary | std::ios::trunc) << bytes;
-  try {
-    readTextures({TextureRef{tif, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
-                 TextureBudget{uint64_t{16} << 20, ""});
-    ADD_FAILURE() << "read";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Input);
-    EXPECT_EQ(std::string(e.what()),
-              "m.mtl:4: texture " + tif +
-                  ": decoding it asks for more memory than the texture reader may take: a corrupt "
-                  "size in the file, or an image larger than the textures' budget");
-  }
+  EXPECT_EQ(inputError(tif, TextureBudget{uint64_t{16} << 20, ""}),
+            "m.mtl:4: texture " + tif +
+                ": decoding it asks for more memory than the texture reader may take: a corrupt "
+                "size in the file, or an image larger than the textures' budget");
 }
 
 // OpenImageIO's DDS reader never ends on a colour mask of 0 (a mutation of its own test image
@@ -376,14 +363,8 @@ TEST(TextureAttack, ADecoderThatLoopsIsEndedByItsCpuTime) {
   const std::string bytes = rgbaDds(4, 4, 0, 1, /*blueMask=*/0);
   std::ofstream(dds, std::ios::binary) << bytes;
   ::setenv("SVODAG_TEXTURE_CPU_SECONDS", "1", 1);
-  std::string error = "no error";
-  try {  // a 16 MiB budget: 1 s more of CPU
-    readTextures({TextureRef{dds, "m.mtl:4"}}, SVODAG_TEXTURE_READER, "",
-                 TextureBudget{uint64_t{16} << 20, ""});
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), ErrorKind::Input);
-    error = e.what();
-  }
+  // A 16 MiB budget: 1 s more of CPU.
+  const std::string error = inputError(dds, TextureBudget{uint64_t{16} << 20, ""});
   ::unsetenv("SVODAG_TEXTURE_CPU_SECONDS");
   EXPECT_EQ(error, "m.mtl:4: texture " + dds +
                        ": the reader ran past its CPU time limit of 2 s to read it: a loop in a "
