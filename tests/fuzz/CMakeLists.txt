@@ -72,6 +72,7 @@ svodag_fuzzer(svdag_fuzzer ${fuzz_binary}
     ${PROJECT_SOURCE_DIR}/formats/colour_attribute.cpp
     ${PROJECT_SOURCE_DIR}/formats/svdag_prefix.cpp
     ${PROJECT_SOURCE_DIR}/formats/compact.cpp
+    ${PROJECT_SOURCE_DIR}/formats/compact_walk.cpp
     ${PROJECT_SOURCE_DIR}/formats/file_io.cpp
     ${PROJECT_SOURCE_DIR}/formats/file_mapping.cpp
     ${PROJECT_SOURCE_DIR}/core/crash_point.cpp

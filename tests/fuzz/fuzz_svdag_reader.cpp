@@ -15,6 +15,7 @@
 // run by tests/fuzz/run_fuzz.sh.
 #include <xxhash.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -28,6 +29,8 @@
 #include "core/dag.h"
 #include "core/error.h"
 #include "formats/colour_attribute.h"
+#include "formats/compact.h"
+#include "formats/compact_walk.h"
 #include "formats/svdag.h"
 #include "formats/svdag_layout.h"
 
@@ -88,6 +91,30 @@ void checkColour(const ColourAttribute& colour, const VoxelSet& set) {
   }
 }
 
+// The check svodag-serve's preview renderer runs on bytes its catalogue validated whole
+// (CompactCheck::StructureOnly): it refuses only what the whole check refuses too (it leaves
+// out checks, never adds one), or accepts levels that walk in place without a fault. `whole`
+// is the whole check's message, empty when it accepted the input.
+void parseStructureOnly(const AlignedCopy& input, const std::string& whole) {
+  SvdagContents contents;
+  try {
+    contents = parseSvdag(input.bytes(), kName, false, CompactCheck::StructureOnly);
+  } catch (const Error& e) {
+    if (whole.empty()) bug("a structure-only refusal of a file the whole check accepts", e.what());
+    if (e.kind() != ErrorKind::Format) bug("an error of a kind other than Format", e.what());
+    return;
+  }
+  if (contents.compactLevels.empty()) return;
+  const TreeCounts counts = countCompactTree(contents.dag.depth, contents.compactLevels);
+  if (counts.voxels <= (uint64_t{1} << 16))
+    (void)decodeCompactDag(contents.dag.depth, contents.compactLevels);
+  const uint32_t side = uint32_t{1} << contents.dag.depth, step = std::max(1u, side / 4);
+  for (uint32_t x = 0; x < side; x += step)
+    for (uint32_t y = 0; y < side; y += step)
+      for (uint32_t z = 0; z < side; z += step)
+        (void)compactVoxelAt(contents.compactLevels, contents.dag.depth, x, y, z);
+}
+
 void parseOne(const AlignedCopy& input) {
   SvdagContents contents;
   try {
@@ -97,8 +124,10 @@ void parseOne(const AlignedCopy& input) {
     if (e.kind() != ErrorKind::Format) bug("an error of a kind other than Format", message);
     if (message.rfind(kName + ": ", 0) != 0)
       bug("an error message that does not start with the file name", message);
+    parseStructureOnly(input, message);
     return;
   }
+  parseStructureOnly(input, "");
   // Accepted: what the reader promises to a caller must hold.
   if (contents.fileBytes != input.size())
     bug("fileBytes differs from the input size", std::to_string(contents.fileBytes));
