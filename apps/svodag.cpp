@@ -14,6 +14,7 @@
 #include "core/dag.h"
 #include "core/error.h"
 #include "formats/compact.h"
+#include "formats/compact_walk.h"
 #include "core/interrupter.h"
 #include "formats/file_io.h"
 #include "formats/mesh/mesh.h"
@@ -25,8 +26,61 @@ using namespace svodag;
 
 namespace {
 
-int runInfo(const std::string& path) {
-  const SvdagFile file = SvdagFile::open(path);
+// The plain DAG's nodes per level, with each level section's checksum
+// where `checksums` has them (a plain file's levels are those sections).
+void printPlainLevels(const DagView& dag, const std::vector<uint64_t>& checksums,
+                      const char* prefix) {
+  const auto nodes = dagNodesPerLevel(dag);
+  uint64_t total = 0;
+  for (size_t l = 0; l < nodes.size(); ++l) {
+    std::printf("%slevel %2zu    %12llu nodes", prefix, l,
+                static_cast<unsigned long long>(nodes[l]));
+    if (!checksums.empty())
+      std::printf("  checksum %016llx", static_cast<unsigned long long>(checksums[l]));
+    std::printf("%s\n", l + 1 == nodes.size() ? "  (4^3 leaf bricks)" : "");
+    total += nodes[l];
+  }
+  std::printf("%snodes       %llu\n", prefix, static_cast<unsigned long long>(total));
+}
+
+// A compact file's levels as they lie (formats/compact_walk.h): no plain DAG.
+void printCompactLevels(const SvdagContents& c) {
+  const std::vector<CompactLevelCounts> levels = countCompactLevels(c.compactLevels);
+  uint64_t nodes = 0, bytes = 0, references = 0;
+  for (size_t l = 0; l < levels.size(); ++l) {
+    const CompactLevelCounts& level = levels[l];
+    std::printf("level %2zu    %12llu nodes %12llu bytes  checksum %016llx", l,
+                static_cast<unsigned long long>(level.nodes),
+                static_cast<unsigned long long>(level.bytes),
+                static_cast<unsigned long long>(c.levelChecksums[l]));
+    if (level.leaves) {
+      std::printf("  (4^3 leaf bricks)\n");
+    } else {
+      std::printf("  layout %d, %llu references:", level.layout,
+                  static_cast<unsigned long long>(level.referenceCount()));
+      const char* separator = " ";
+      for (int code = 1; code < 4; ++code) {
+        const uint64_t n = level.references[size_t(code)];
+        if (n == 0) continue;
+        if (code == 3 && level.layout == compact::kLayoutFollows)
+          std::printf("%s%llu follow a sibling", separator, static_cast<unsigned long long>(n));
+        else
+          std::printf("%s%llu of %d bits", separator, static_cast<unsigned long long>(n),
+                      level.widths[size_t(code)]);
+        separator = ", ";
+      }
+      std::printf("\n");
+    }
+    nodes += level.nodes, bytes += level.bytes, references += level.referenceCount();
+  }
+  std::printf("nodes       %llu\n", static_cast<unsigned long long>(nodes));
+  std::printf("references  %llu\n", static_cast<unsigned long long>(references));
+  std::printf("level bytes %llu\n", static_cast<unsigned long long>(bytes));
+}
+
+// `expand`: a compact file's plain DAG too (built in memory, as verify builds it).
+int runInfo(const std::string& path, bool expand) {
+  const SvdagFile file = SvdagFile::open(path, expand);
   const SvdagContents& c = file.contents();
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
@@ -50,16 +104,12 @@ int runInfo(const std::string& path) {
                     : "lossless",
                 static_cast<unsigned long long>(c.colour->bytes()),
                 8.0 * double(c.colour->bytes()) / double(c.voxelCount));
-  const auto nodes = dagNodesPerLevel(c.dag);
-  uint64_t total = 0;
-  for (size_t l = 0; l < nodes.size(); ++l) {
-    std::printf("level %2zu    %12llu nodes  checksum %016llx%s\n", l,
-                static_cast<unsigned long long>(nodes[l]),
-                static_cast<unsigned long long>(c.levelChecksums[l]),
-                l + 1 == nodes.size() ? "  (4^3 leaf bricks)" : "");
-    total += nodes[l];
+  if (c.symmetryGroup) {
+    printCompactLevels(c);
+    if (expand) printPlainLevels(c.dag, {}, "plain ");
+  } else {
+    printPlainLevels(c.dag, c.levelChecksums, "");
   }
-  std::printf("nodes       %llu\n", static_cast<unsigned long long>(total));
   std::printf("metadata    %s\n", c.metadataJson.c_str());
   return 0;
 }
@@ -323,6 +373,10 @@ int main(int argc, char** argv) {
   std::string path;
   auto* infoCmd = app.add_subcommand("info", "header, depth and nodes per level of a .svdag file");
   infoCmd->add_option("file", path)->required();
+  bool expand = false;
+  infoCmd->add_flag("--expand", expand,
+                    "a compact file: also the nodes per level of its plain DAG, which it expands "
+                    "to in memory (as verify and convert do)");
   auto* verifyCmd =
       app.add_subcommand("verify", "validate a .svdag file completely, minimality included");
   verifyCmd->add_option("file", path)->required();
@@ -415,7 +469,7 @@ int main(int argc, char** argv) {
                    static_cast<unsigned long long>(r.fileBytes), r.seconds);
       return 0;
     }
-    if (*infoCmd) return runInfo(path);
+    if (*infoCmd) return runInfo(path, expand);
     if (*verifyCmd) return runVerify(path);
     if (vdbCommands.chosen()) runSiblingInstead("svodag-vdb", argv);
     if (renderCommand.chosen()) runSiblingInstead("svodag-render", argv);

@@ -81,6 +81,27 @@ TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t
   return counts;
 }
 
+std::vector<CompactLevelCounts> countCompactLevels(
+    const std::vector<std::span<const uint8_t>>& levels) {
+  std::vector<CompactLevelCounts> out(levels.size());
+  for (size_t l = 0; l < levels.size(); ++l) {
+    CompactLevelCounts& counts = out[l];
+    counts.bytes = levels[l].size();
+    if (l + 1 == levels.size()) {
+      counts.leaves = true;
+      counts.nodes = levels[l].size() / 8;
+      continue;
+    }
+    const CompactLevelView view(levels[l]);
+    counts.layout = levels[l][compact::kLayoutByte];
+    for (int code = 1; code < 4; ++code) counts.widths[size_t(code)] = view.width(code);
+    walkCompactNodes(
+        levels[l], changedSinceValidation, [&](uint64_t) { ++counts.nodes; },
+        [&](uint64_t, uint64_t, int, int code) { ++counts.references[size_t(code)]; });
+  }
+  return out;
+}
+
 VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels,
                           uint64_t maxNodes) {
   static const Tables tables;

@@ -62,6 +62,21 @@ void walkCompactNodes(std::span<const uint8_t> level, Fault&& fault, Node&& node
 // them; decodeCompactDag visits at most `maxNodes` nodes and bricks (the sum
 // of countCompactTree's svoNodesPerLevel), where such bytes may hold every path.
 TreeCounts countCompactTree(int depth, const std::vector<std::span<const uint8_t>>& levels);
+
+// What one compact level holds, counted where it lies in one pass over its
+// bytes (svodag info): its nodes, and of an interior level the widths its
+// prefix declares and its references by code.
+struct CompactLevelCounts {
+  uint64_t bytes = 0;  // the section, an interior level's 8-byte prefix included
+  uint64_t nodes = 0;  // interior nodes, or 4^3 leaf bricks
+  bool leaves = false;
+  int layout = 0;                        // an interior level's layout byte
+  std::array<int, 4> widths{};           // bits stored for a reference of code 1..3
+  std::array<uint64_t, 4> references{};  // of code 1..3 (under layout 1, 3: follows a sibling)
+  uint64_t referenceCount() const { return references[1] + references[2] + references[3]; }
+};
+std::vector<CompactLevelCounts> countCompactLevels(
+    const std::vector<std::span<const uint8_t>>& levels);
 VoxelSet decodeCompactDag(int depth, const std::vector<std::span<const uint8_t>>& levels,
                           uint64_t maxNodes = UINT64_MAX);
 

@@ -35,6 +35,60 @@ TEST(CompactWalk, CountsAndVoxelsAreThePlainDags) {
   std::filesystem::remove(path);
 }
 
+TEST(CompactWalk, LevelCountsAreTheReducedDagsAndTheEncodersBytes) {
+  // svodag info of a compact file prints these, read in place: the reduced DAG's nodes and
+  // children per level, the bytes and widths the encoder wrote.
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("svodag-compact-levels-" + std::to_string(::getpid()) + ".svdag"))
+                               .string();
+  for (int depth : {3, 4, 6, 9})
+    for (uint64_t seed : {1, 2})
+      for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
+        const Dag dag = reduceToDag(buildSvo(testing::randomSurfaceVoxels(depth, seed)));
+        writeCompactSvdag(path, dag.view(), group, {}, "{}");
+        const SvdagFile file = SvdagFile::open(path, false);
+        const std::vector<CompactLevelCounts> counts =
+            countCompactLevels(file.contents().compactLevels);
+        const SymDag reduced = symmetricDagOf(dag.view(), group);
+        const CompactLevels encoded = encodeCompact(reduced);
+        ASSERT_EQ(counts.size(), size_t(reduced.levelCount()));
+        bool anyFollows = false;
+        for (size_t l = 0; l < counts.size(); ++l) {
+          const std::string where =
+              std::to_string(depth) + " " + std::to_string(seed) + " level " + std::to_string(l);
+          EXPECT_EQ(counts[l].bytes, encoded.levels[l].size()) << where;
+          EXPECT_EQ(counts[l].nodes, encoded.nodes[l]) << where;
+          EXPECT_EQ(counts[l].leaves, l + 1 == counts.size()) << where;
+          if (counts[l].leaves) {
+            EXPECT_EQ(counts[l].nodes, reduced.leaves.size()) << where;
+            EXPECT_EQ(counts[l].referenceCount(), 0u) << where;
+            continue;
+          }
+          const SymLevel& level = reduced.interior[l];
+          EXPECT_EQ(counts[l].nodes, level.nodeCount()) << where;
+          EXPECT_EQ(counts[l].referenceCount(), level.children.size()) << where;
+          const uint8_t* prefix = encoded.levels[l].data();
+          EXPECT_EQ(counts[l].layout, prefix[compact::kLayoutByte]) << where;
+          EXPECT_EQ(counts[l].widths[1], prefix[0]) << where;
+          EXPECT_EQ(counts[l].widths[2], prefix[1]) << where;
+          const bool follows = counts[l].layout == compact::kLayoutFollows;
+          EXPECT_EQ(counts[l].widths[3],
+                    follows ? (group == SymmetryGroup::Full ? 6 : 3) : int(prefix[2]))
+              << where;
+          // Each node is its 16-bit header and its references' stored bits, padded to a byte.
+          uint64_t bits = 16 * counts[l].nodes;
+          for (int code = 1; code < 4; ++code)
+            bits += counts[l].references[size_t(code)] * uint64_t(counts[l].widths[size_t(code)]);
+          const uint64_t nodeBits = 8 * (counts[l].bytes - compact::kLevelPrefixBytes);
+          EXPECT_LE(bits, nodeBits) << where;
+          EXPECT_GT(bits + 8 * counts[l].nodes, nodeBits) << where;
+          anyFollows = anyFollows || (follows && counts[l].references[3] > 0);
+        }
+        if (depth == 9) EXPECT_TRUE(anyFollows) << "no level shows the follows count";
+      }
+  std::filesystem::remove(path);
+}
+
 TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
   // export --vdb walks a mapped file after its validation (and the open the colour counts); one
   // rewritten in place meanwhile

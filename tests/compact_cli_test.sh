@@ -16,6 +16,39 @@ for symmetry in 8 48; do
   cmp "$work/plain.svdag" "$work/back$symmetry.svdag" || fail "the round trip under $symmetry changed the file"
   [ "$(stat -c %s "$work/c$symmetry.svdag")" -lt "$(stat -c %s "$work/plain.svdag")" ] || fail "compact $symmetry is not smaller"
 done
+# info reads a compact file's levels in place (docs/compact.md, "What
+# expands and what does not"): with the expansion's crash point armed it
+# prints each level's compact nodes and bytes; --expand adds the plain DAG's
+# nodes per level (those of the plain file), and so reaches the crash point.
+"$svodag" info "$work/plain.svdag" >"$work/info-plain"
+for symmetry in 8 48; do
+  SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info "$work/c$symmetry.svdag" >"$work/info$symmetry" ||
+    fail "info of a compact file ($symmetry) expanded it"
+  [ "$(grep -c '^level .* nodes .* bytes  checksum ' "$work/info$symmetry")" -eq 7 ] ||
+    fail "info $symmetry does not list 7 compact levels: $(cat "$work/info$symmetry")"
+  grep -q '^level  0 \+1 nodes .*  layout [0-2], [1-8] references' "$work/info$symmetry" || fail "info $symmetry: the root"
+  grep -q '^level  6 .*  (4^3 leaf bricks)$' "$work/info$symmetry" || fail "info $symmetry: the leaves"
+  grep -q '^plain' "$work/info$symmetry" && fail "info $symmetry printed the plain DAG without --expand"
+  # the totals are the levels' sums, the voxels the plain file's
+  python3 - "$work/info$symmetry" <<'PY' || fail "info $symmetry: the totals"
+import re, sys
+text = open(sys.argv[1]).read()
+levels = re.findall(r"^level +\d+ +(\d+) nodes +(\d+) bytes .*?(?:(\d+) references|leaf bricks)", text, re.M)
+assert int(re.search(r"^nodes +(\d+)$", text, re.M)[1]) == sum(int(n) for n, _, _ in levels), text
+assert int(re.search(r"^level bytes (\d+)$", text, re.M)[1]) == sum(int(b) for _, b, _ in levels), text
+assert int(re.search(r"^references +(\d+)$", text, re.M)[1]) == sum(int(r or 0) for _, _, r in levels), text
+PY
+  [ "$(grep '^voxels' "$work/info$symmetry")" = "$(grep '^voxels' "$work/info-plain")" ] || fail "info $symmetry: the voxels"
+  "$svodag" info --expand "$work/c$symmetry.svdag" >"$work/expanded$symmetry"
+  diff <(sed -n 's/^plain //p' "$work/expanded$symmetry") \
+       <(grep -E '^(level|nodes)' "$work/info-plain" | sed 's/  checksum [0-9a-f]*//') ||
+    fail "info --expand $symmetry: the plain DAG's nodes per level are not the plain file's"
+  [ "$(exit_of env SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info --expand "$work/c$symmetry.svdag")" -eq 137 ] ||
+    fail "info --expand $symmetry did not expand"
+done
+# info of a plain file is as it was: --expand changes nothing
+cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
+
 # build --encoding compact writes what convert writes (48 by default)
 "$svodag" build "$mesh" -o "$work/built.svdag" --depth 8 --encoding compact
 cmp "$work/built.svdag" "$work/c48.svdag" || fail "build --encoding compact differs from convert"

@@ -6,6 +6,7 @@ damaged compact file is an Error naming the fault as `svodag verify` does."""
 import ctypes
 import ctypes.util
 import os
+import re
 import shutil
 import struct
 
@@ -61,6 +62,18 @@ def test_properties(pair):
     assert len(compact.nodes_per_level) == len(plain.nodes_per_level)
     assert sum(compact.nodes_per_level) < sum(plain.nodes_per_level)
     assert compact.file_bytes < plain.file_bytes
+
+
+def test_cli_info_reads_the_compact_levels_the_table_lists(cli, pair):
+    # svodag info walks each compact level in place; the reader takes the table's item counts.
+    plain, compact, _ = pair
+    info = run(cli, "info", compact.source).stdout
+    levels = re.findall(r"^level +(\d+) +(\d+) nodes +(\d+) bytes", info, re.M)
+    assert [int(n) for _, n, _ in levels] == compact.nodes_per_level
+    assert sum(int(b) for _, _, b in levels) < compact.file_bytes
+    assert f"voxels      {compact.voxel_count}\n" in info
+    expanded = run(cli, "info", "--expand", compact.source).stdout
+    assert [int(n) for n in re.findall(r"^plain level +\d+ +(\d+) nodes", expanded, re.M)] == plain.nodes_per_level
 
 
 def test_voxels_and_dense_per_level(pair):
