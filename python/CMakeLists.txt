@@ -25,7 +25,14 @@ if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
   set(Python_EXECUTABLE /usr/bin/python3)
 endif()
 find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
-find_package(pybind11 2.10 CONFIG REQUIRED)
+# pip's build takes pybind11 from PyPI (pyproject.toml): the numpy pip
+# installs is 2, which pybind11 reads correctly only from 2.12. The tree's
+# build may use Debian's 2.10 with Debian's numpy 1.
+if(standalone)
+  find_package(pybind11 2.12 CONFIG REQUIRED)
+else()
+  find_package(pybind11 2.10 CONFIG REQUIRED)
+endif()
 set(SVODAG_PYTHON_INTERPRETER ${Python_EXECUTABLE} CACHE INTERNAL "the interpreter the module is built for (tests/)")
 
 pybind11_add_module(_svodag src/module.cpp src/level_reader.cpp src/cells.cpp)

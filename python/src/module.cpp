@@ -377,6 +377,9 @@ PYBIND11_MODULE(_svodag, m) {
   using svodag::python::NativeDag;
   m.doc() = "The native part of the svodag package; use the svodag module.";
   m.attr("__version__") = SVODAG_VERSION;
+  // The pybind11 the module was compiled with: before 2.12 it does not support
+  // numpy 2, and reads its arrays wrongly (svodag/__init__.py refuses that pairing).
+  m.attr("pybind11_version") = py::make_tuple(PYBIND11_VERSION_MAJOR, PYBIND11_VERSION_MINOR);
   static py::exception<svodag::Error> error(m, "Error");
   py::register_exception_translator([](std::exception_ptr p) {
     try {

@@ -23,6 +23,17 @@ from ._build import build
 from ._errors import USAGE, error
 from ._http import HttpRanges
 
+# pybind11 before 2.12 does not support numpy 2 (2.12 added it): the results
+# come back garbled (contains() was True everywhere), never an error.
+# The tree's build uses Debian's pybind11 (2.10) with Debian's numpy 1;
+# pip install ./python builds with pybind11 2.12 or later (pyproject.toml).
+if tuple(_svodag.pybind11_version) < (2, 12) and int(np.__version__.split(".")[0]) >= 2:
+    raise ImportError(
+        f"svodag: this build of the module ({os.path.dirname(__file__)}) uses pybind11 "
+        f"{'.'.join(map(str, _svodag.pybind11_version))}, which does not read numpy {np.__version__}'s "
+        "arrays correctly: use numpy 1 with it (Debian's python3-numpy), or install the package "
+        "with pip install ./python, which builds it with pybind11 2.12 or later")
+
 __all__ = ["Dag", "Error", "RayHits", "build", "open", "__version__"]
 __version__: str = _svodag.__version__
 
