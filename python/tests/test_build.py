@@ -56,6 +56,27 @@ def children(pid):
     return [line.split() for line in out.splitlines()]
 
 
+def test_without_the_command_the_error_says_where_it_looked_and_what_to_do(tmp_path, monkeypatch):
+    # The package's own bin/svodag missing (a package copied without it) and none on PATH.
+    import svodag._build
+    monkeypatch.delenv("SVODAG_CLI", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setattr(svodag._build, "_HERE", str(tmp_path / "svodag"))
+    with pytest.raises(svodag.Error) as e:
+        svodag.build(meshes()[0], tmp_path / "x.svdag", depth=6)
+    assert e.value.exit_code == 2
+    assert str(e.value) == (f"svodag.build: the svodag command is neither at {tmp_path}/svodag/bin/svodag "
+                            "(pip install ./python puts it there) nor on PATH: install the package again "
+                            "with pip, or set $SVODAG_CLI to the svodag command (build/apps/svodag of a "
+                            "CMake build)")
+    # $SVODAG_CLI, where set, is the one taken: a wrong one is named, not passed over.
+    monkeypatch.setenv("SVODAG_CLI", str(tmp_path / "nothing"))
+    with pytest.raises(svodag.Error, match=r"\$SVODAG_CLI is '.*/nothing', which is not an executable file") as e:
+        svodag.build(meshes()[0], tmp_path / "x.svdag", depth=6)
+    assert e.value.exit_code == 2
+    assert not (tmp_path / "x.svdag").exists()
+
+
 def test_ctrl_c_stops_the_build_and_the_same_call_continues(built, tmp_path):
     mesh = meshes()[0]
     out, work = tmp_path / "out.svdag", tmp_path / "work"

@@ -22,11 +22,20 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def _command() -> str:
-    """The svodag executable: $SVODAG_CLI, the one installed in the package, or svodag on PATH."""
-    for candidate in (os.environ.get("SVODAG_CLI"), os.path.join(_HERE, "bin", "svodag"), shutil.which("svodag")):
-        if candidate and os.access(candidate, os.X_OK) and os.path.isfile(candidate):
+    """The svodag executable: $SVODAG_CLI where set, else the package's own, else svodag on PATH."""
+    chosen = os.environ.get("SVODAG_CLI")
+    if chosen:
+        if os.path.isfile(chosen) and os.access(chosen, os.X_OK):
+            return chosen
+        raise error(f"svodag.build: $SVODAG_CLI is {chosen!r}, which is not an executable file: "
+                    "set it to the svodag command (build/apps/svodag of a CMake build), or unset it", USAGE)
+    installed = os.path.join(_HERE, "bin", "svodag")
+    for candidate in (installed, shutil.which("svodag")):
+        if candidate and os.path.isfile(candidate) and os.access(candidate, os.X_OK):
             return candidate
-    raise error("svodag.build: the svodag command is not installed with the package, on PATH or in $SVODAG_CLI", USAGE)
+    raise error(f"svodag.build: the svodag command is neither at {installed} (pip install ./python puts it "
+                "there) nor on PATH: install the package again with pip, or set $SVODAG_CLI to the svodag "
+                "command (build/apps/svodag of a CMake build)", USAGE)
 
 
 def _integer(name: str, value) -> str:
