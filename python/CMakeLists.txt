@@ -52,13 +52,33 @@ if(standalone)
       endif()
     endforeach()
   endforeach()
-  set_target_properties(svodag PROPERTIES INSTALL_RPATH "$ORIGIN/..")
-  install(TARGETS svodag RUNTIME DESTINATION svodag/bin)
-  # The texture reader, a module and the process it runs in, beside svodag, where a coloured
-  # build looks for them (pipeline/texture.cpp): without them a textured mesh did not build.
-  set_target_properties(svodag-texture-reader PROPERTIES INSTALL_RPATH "$ORIGIN/..")
-  install(TARGETS svodag_texture_reader LIBRARY DESTINATION svodag/bin)
-  install(TARGETS svodag-texture-reader RUNTIME DESTINATION svodag/bin)
+  # svodag and what it runs from its own folder, found as the targets it
+  # depends on (apps/CMakeLists.txt, formats/CMakeLists.txt), so that one
+  # added there later is installed too: svodag-vdb (stats, export, import),
+  # svodag-render (render), the texture reader's module and process (a
+  # coloured build, pipeline/texture.cpp). Without svodag-vdb and
+  # svodag-render the package's svodag refused those commands ("cannot
+  # run it"), and python/tests that compare with `svodag stats` failed.
+  set(runs svodag)
+  set(installed "")
+  while(runs)
+    list(POP_FRONT runs target)
+    if(target IN_LIST installed)
+      continue()
+    endif()
+    list(APPEND installed ${target})
+    get_target_property(type ${target} TYPE)
+    set_target_properties(${target} PROPERTIES INSTALL_RPATH "$ORIGIN/..")  # the libraries above
+    if(type STREQUAL "EXECUTABLE")
+      install(TARGETS ${target} RUNTIME DESTINATION svodag/bin)
+    elseif(type STREQUAL "MODULE_LIBRARY")
+      install(TARGETS ${target} LIBRARY DESTINATION svodag/bin)
+    endif()
+    get_target_property(depends ${target} MANUALLY_ADDED_DEPENDENCIES)
+    if(depends)
+      list(APPEND runs ${depends})
+    endif()
+  endwhile()
   return()
 endif()
 

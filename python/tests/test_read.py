@@ -25,7 +25,9 @@ def file(request, built):
 
 def cli_voxels(cli, path, tmp_path, depth):
     """Every voxel as (x, y, z) rows: the CLI's export to an OpenVDB BoolGrid, read by OpenVDB's Python module."""
-    import pyopenvdb as vdb  # python3-openvdb (deploy/install-deps.sh)
+    # python3-openvdb (deploy/install-deps.sh): Debian's interpreter has it, a venv made
+    # without --system-site-packages does not (bench/python/pip_install.sh).
+    vdb = pytest.importorskip("pyopenvdb", reason="no pyopenvdb (python3-openvdb) in this interpreter")
     out = tmp_path / "export.vdb"
     run(cli, "export", "--vdb", path, str(out), "-f")
     grid = vdb.readAll(str(out))[0][0]
