@@ -11,7 +11,7 @@
 # with (svodag-serve, python/svodag_python_reference; default build/).
 # WORK_DIR (default a new /tmp/svodag-pip.XXXXXX) holds the clone and the
 # venv; it is kept, so a second run reuses the clone's build folder and
-# ccache (under ccache's base_dir a fresh clone's objects hit the cache).
+# ccache (under ccache's base_dir a fresh clone there hit the cache).
 # Environment: PYTHON, the interpreter the venv is made from (default
 # python3), VENV_ARGS (e.g. --system-site-packages, docs/python.md's
 # route with /usr/bin/python3: Debian's numpy 1 and pyopenvdb, where a
