@@ -43,9 +43,8 @@ void printPlainLevels(const DagView& dag, const std::vector<uint64_t>& checksums
   std::printf("%snodes       %llu\n", prefix, static_cast<unsigned long long>(total));
 }
 
-// A compact file's levels as they lie (formats/compact_walk.h): no plain DAG.
-void printCompactLevels(const SvdagContents& c) {
-  const std::vector<CompactLevelCounts> levels = countCompactLevels(c.compactLevels);
+// A compact file's levels as they lie (countCompactLevels): no plain DAG.
+void printCompactLevels(const SvdagContents& c, const std::vector<CompactLevelCounts>& levels) {
   uint64_t nodes = 0, bytes = 0, references = 0;
   for (size_t l = 0; l < levels.size(); ++l) {
     const CompactLevelCounts& level = levels[l];
@@ -82,6 +81,11 @@ void printCompactLevels(const SvdagContents& c) {
 int runInfo(const std::string& path, bool expand) {
   const SvdagFile file = SvdagFile::open(path, expand);
   const SvdagContents& c = file.contents();
+  // Counted from the mapped file after its validation: one rewritten since
+  // gives wrong counts, so it is an I/O error before anything is printed.
+  const std::vector<CompactLevelCounts> compactLevels =
+      c.symmetryGroup ? countCompactLevels(c.compactLevels) : std::vector<CompactLevelCounts>{};
+  file.throwIfChanged();
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
   if (c.symmetryGroup)
@@ -105,7 +109,7 @@ int runInfo(const std::string& path, bool expand) {
                 static_cast<unsigned long long>(c.colour->bytes()),
                 8.0 * double(c.colour->bytes()) / double(c.voxelCount));
   if (c.symmetryGroup) {
-    printCompactLevels(c);
+    printCompactLevels(c, compactLevels);
     if (expand) printPlainLevels(c.dag, {}, "plain ");
   } else {
     printPlainLevels(c.dag, c.levelChecksums, "");

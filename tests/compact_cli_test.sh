@@ -46,6 +46,20 @@ PY
   [ "$(exit_of env SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info --expand "$work/c$symmetry.svdag")" -eq 137 ] ||
     fail "info --expand $symmetry did not expand"
 done
+# A compact file cut short in place after its validation, before info
+# walks its levels (held there): an I/O error, no counts of the new bytes.
+cp "$work/c48.svdag" "$work/cut.svdag"
+SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$work/cut.svdag" >"$work/cut.out" 2>"$work/cut.err" &
+pid=$!
+wait_stopped "$pid"
+truncate -s 4096 "$work/cut.svdag"
+kill -CONT "$pid"
+rc=0
+wait "$pid" || rc=$?
+pid=
+[ "$rc" = 5 ] || fail "info of a file cut short while read exited $rc: $(cat "$work/cut.out" "$work/cut.err")"
+grep -q "cut.svdag: the file changed or shrank while being read" "$work/cut.err" || fail "its message: $(cat "$work/cut.err")"
+[ ! -s "$work/cut.out" ] || fail "info printed from a changed file: $(cat "$work/cut.out")"
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
 
