@@ -1,9 +1,12 @@
 #include "core/crash_point.h"
 
+#include <fcntl.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
@@ -14,7 +17,7 @@ namespace svodag {
 
 namespace {
 
-enum class CrashMode { Kill, Stop, Throw, Spin, Enospc };
+enum class CrashMode { Kill, Stop, Throw, Spin, Enospc, Hold };
 
 struct CrashSchedule {
   std::string name;
@@ -42,6 +45,8 @@ struct CrashSchedule {
       mode = CrashMode::Spin;
     else if (modeName == "enospc")
       mode = CrashMode::Enospc;
+    else if (modeName == "hold")
+      mode = CrashMode::Hold;
     else if (modeName != "kill")
       at = 0;  // a mode this build does not know: never act
   }
@@ -50,6 +55,26 @@ struct CrashSchedule {
 CrashSchedule& schedule() {
   static CrashSchedule s;
   return s;
+}
+
+// The calling thread waits until the FIFO SVODAG_CRASH_HOLD is written to and
+// closed: opening it for reading blocks until a writer opens it, reading
+// until the writer closes it.
+void hold(const char* name) {
+  std::fprintf(stderr, "svodag: held at crash point %s\n", name);
+  std::fflush(stderr);
+  const char* fifo = std::getenv("SVODAG_CRASH_HOLD");
+  int fd = -1;
+  while (fifo && (fd = ::open(fifo, O_RDONLY | O_CLOEXEC)) < 0 && errno == EINTR) {
+  }
+  if (fd < 0)
+    for (;;) ::pause();  // nothing can release it: held for ever, as documented
+  char byte;
+  for (;;) {
+    const ssize_t n = ::read(fd, &byte, 1);
+    if (n == 0 || (n < 0 && errno != EINTR)) break;  // the writer closed it
+  }
+  ::close(fd);
 }
 
 // Whether this call of `name` is the one the schedule acts at.
@@ -72,6 +97,9 @@ void act(const char* name, CrashMode mode) {
     case CrashMode::Spin:
       for (volatile unsigned long long turns = 0;; turns = turns + 1) {
       }
+    case CrashMode::Hold:
+      hold(name);
+      break;
     case CrashMode::Enospc:
       throwIoError(std::string("crash point ") + name, "a write", ENOSPC);
   }

@@ -8,6 +8,11 @@
 //   throw throws std::runtime_error, an exception no caller expects;
 //   spin  loops for ever on the CPU, as a reader caught in a corrupt file's
 //         loop would (what a CPU time limit must end);
+//   hold  holds the calling thread alone, the process's others going on (a
+//         server's validator while its HTTP threads answer): it says
+//         "svodag: held at crash point NAME" on stderr, then waits until the
+//         FIFO named by SVODAG_CRASH_HOLD is written to and closed (`echo >
+//         FIFO` releases it); without that variable it holds for ever;
 //   enospc fails as a system call on a full disk does: crashPoint(NAME) throws
 //         Error(Io) with ENOSPC; crashPoint(NAME, error) sets `error` to
 //         ENOSPC and returns, so that the caller's own check of the call's
