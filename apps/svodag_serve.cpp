@@ -89,6 +89,16 @@ int main(int argc, char** argv) {
                "share the port with other servers (SO_REUSEPORT: the kernel splits the "
                "connections); without it a port in use is an error");
   app.add_option("--threads", server.threads, "HTTP threads (default 2)");
+  int validationThreads = 1;
+  app.add_option("--validation-threads", validationThreads,
+                 "threads that validate new and changed DAG files, apart from the HTTP threads "
+                 "(default 1)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--validation-wait", server.validationWaitSeconds,
+                 "seconds a request for a DAG being validated waits for the verdict before it is "
+                 "answered 503 with Retry-After; no HTTP thread is held meanwhile (default 10; 0: "
+                 "answered at once)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option(
       "--max-previews", server.maxPreviewFiles,
       "preview pictures kept on disk, the oldest evicted first (default 256, and at most 256 MB)");
@@ -162,13 +172,16 @@ int main(int argc, char** argv) {
     pthread_sigmask(SIG_BLOCK, &stop, nullptr);
     ::signal(SIGPIPE, SIG_IGN);
 
-    svodag::service::Catalog catalog(server.root);
+    svodag::service::Catalog catalog(server.root, validationThreads);
     svodag::service::JobRunner jobs(runner);
     svodag::service::Server http(server, catalog, jobs);
     http.start();
     jobs.start();
     std::printf("svodag-serve: listening on http://%s:%d\n", server.host.c_str(), http.port());
     std::fflush(stdout);
+    // The DAGs already in the root, validated in the background from now:
+    // the first requests for them wait less, or not at all.
+    catalog.list();
     int signal = 0;
     sigwait(&stop, &signal);
     std::fprintf(stderr,

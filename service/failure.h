@@ -12,6 +12,7 @@ enum class FailureKind {
   BadName,      // not a name the service accepts (service/paths.h): 400
   InvalidFile,  // the file is there and fails validation: 500
   Unavailable,  // not the file's fault (out of descriptors, memory): 500
+  Validating,   // a new or changed file not yet validated: 503, ask again later
 };
 
 struct Failure {
@@ -21,6 +22,10 @@ struct Failure {
 
 // The HTTP status code of each kind: the only place that decides it.
 unsigned httpStatus(FailureKind kind);
+
+// What a client is told when the DAG `id` cannot be given (every route that
+// names a DAG says it in these words).
+std::string dagFailureMessage(const std::string& id, const Failure& failure);
 
 // The status of a failed system call, by its errno: 507 (Insufficient
 // Storage) for a full disk or one out of inodes or quota (isDiskFull), 500

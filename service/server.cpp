@@ -86,6 +86,10 @@ struct Request {
   uint64_t bytesPlanned = 0;  // body bytes of the response
   std::atomic<int>* arriving =
       nullptr;  // the server's count of uploads arriving, while this is one
+  // Set when it first waits for a DAG's validation: it is answered 503 past
+  // it, or with the verdict on the file it asked for (Catalog::find).
+  std::optional<std::chrono::steady_clock::time_point> waitUntil;
+  std::optional<FileIdentity> askedFor;
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
     if (arriving) --*arriving;
@@ -247,6 +251,15 @@ struct Server::State {
   std::condition_variable stopWatchdog;
   bool stopping = false;
   std::thread watchdog;
+  // Requests suspended until a DAG's validation ends or their wait runs out.
+  struct Waiter {
+    MHD_Connection* connection;
+    std::string id;
+    std::chrono::steady_clock::time_point until;
+  };
+  std::mutex waitersMutex;
+  std::vector<Waiter> waiters;
+  bool closing = false;  // the server stops: no request waits any more
 
   State(ServerConfig c, Catalog& cat, JobRunner& j)
       : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
@@ -304,7 +317,13 @@ struct Server::State {
     return sendJson(c, req, status, Json{{"error", shown}, {"status", status}}, headers);
   }
 
+  // Retry-After for a DAG still being validated: about what a large one takes.
+  static constexpr const char* kValidatingRetryAfter = "5";
+
   MHD_Result sendViewer(MHD_Connection* c, Request& req, const ViewerReply& reply) {
+    if (reply.failure && reply.failure->kind == FailureKind::Validating)
+      return sendError(c, req, httpStatus(reply.failure->kind), reply.failure->message,
+                       {{"Retry-After", kValidatingRetryAfter}});
     if (reply.failure)
       return sendError(c, req, httpStatus(reply.failure->kind), reply.failure->message);
     MHD_Response* r = MHD_create_response_from_buffer(
@@ -313,6 +332,56 @@ struct Server::State {
     for (const auto& [name, value] : reply.headers)
       MHD_add_response_header(r, name.c_str(), value.c_str());
     return send(c, req, MHD_HTTP_OK, r, reply.body.size());
+  }
+
+  // A DAG route's failure: its status, and for a DAG being validated
+  // Retry-After and "validating": true beside the error.
+  MHD_Result sendFailure(MHD_Connection* c, Request& req, const std::string& id,
+                         const Failure& failure) {
+    const unsigned status = httpStatus(failure.kind);
+    if (failure.kind != FailureKind::Validating)
+      return sendError(c, req, status, dagFailureMessage(id, failure));
+    return sendJson(
+        c, req, status,
+        Json{{"error", dagFailureMessage(id, failure)}, {"status", status}, {"validating", true}},
+        {{"Retry-After", kValidatingRetryAfter}});
+  }
+
+  // --- waiting for a validation ---------------------------------------------------
+
+  // The DAG `id` from the catalogue. One being validated suspends the
+  // connection (`suspended`: its HTTP thread goes back to the others) until
+  // the validation ends or the request's wait runs out; libmicrohttpd then
+  // calls the handler again, which asks again. Past the wait, or while the
+  // server stops, the failure is Validating (503).
+  std::optional<DagInfo> findDag(MHD_Connection* c, Request& req, const std::string& id,
+                                 Failure& failure, bool& suspended) {
+    auto dag = catalog.find(id, &failure, &req.askedFor);
+    if (dag || failure.kind != FailureKind::Validating) return dag;
+    const auto now = std::chrono::steady_clock::now();
+    if (!req.waitUntil)
+      req.waitUntil = now + std::chrono::seconds(std::max(0, config.validationWaitSeconds));
+    if (now >= *req.waitUntil) return dag;
+    std::lock_guard lock(waitersMutex);
+    // Asked again under the lock: a validation that ended after the first
+    // answer has called resumeWaiting already, or calls it after this.
+    dag = catalog.find(id, &failure, &req.askedFor);
+    if (dag || failure.kind != FailureKind::Validating || closing) return dag;
+    MHD_suspend_connection(c);
+    waiters.push_back({c, id, *req.waitUntil});
+    suspended = true;
+    return dag;
+  }
+
+  // Resumes the waiting requests `which` picks (each is handled again).
+  template <class Pick>
+  void resumeWaiting(Pick which) {
+    std::lock_guard lock(waitersMutex);
+    std::erase_if(waiters, [&](const Waiter& w) {
+      if (!which(w)) return false;
+      MHD_resume_connection(w.connection);
+      return true;
+    });
   }
 
   // --- routes ------------------------------------------------------------------
@@ -353,7 +422,8 @@ struct Server::State {
       req.route = "/v1/dags";
       if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
       Json list = Json::array();
-      for (const DagInfo& d : catalog.list())
+      const Catalog::Listing listing = catalog.list();  // never waits for a validation
+      for (const DagInfo& d : listing.dags)
         list.push_back({{"id", d.id},
                         {"bytes", d.bytes},
                         {"depth", d.depth},
@@ -362,7 +432,8 @@ struct Server::State {
                         {"source", Json::parse(d.sourceJson)},
                         {"checksum", d.checksum},
                         {"url", "/v1/dags/" + d.id}});
-      return sendJson(c, req, MHD_HTTP_OK, Json{{"dags", list}});
+      return sendJson(c, req, MHD_HTTP_OK,
+                      Json{{"dags", list}, {"validating", listing.validating}});
     }
     if (url.rfind("/v1/dags/", 0) == 0) {
       std::string rest = url.substr(9);
@@ -385,13 +456,10 @@ struct Server::State {
         return sendError(c, req, MHD_HTTP_BAD_REQUEST,
                          "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
       Failure failure;
-      const auto dag = catalog.find(rest, &failure);
-      if (!dag) {
-        const std::string shown = failure.kind == FailureKind::NotFound
-                                      ? "no DAG " + rest
-                                      : "the DAG " + rest + " is not valid: " + failure.message;
-        return sendError(c, req, httpStatus(failure.kind), shown);
-      }
+      bool suspended = false;
+      const auto dag = findDag(c, req, rest, failure, suspended);
+      if (suspended) return MHD_YES;
+      if (!dag) return sendFailure(c, req, rest, failure);
       if (suffix == "/meta")
         return sendText(c, req, MHD_HTTP_OK, dag->metaJson + "\n", "application/json");
       if (suffix == "/preview.png") return preview(c, req, *dag);
@@ -400,6 +468,15 @@ struct Server::State {
     if (const auto route = ViewerFiles::routeOf(url)) {
       req.route = *route;
       if (!only({"GET", "HEAD"})) return notAllowed("GET, HEAD");
+      // A page of a DAG being validated waits for it as the DAG's routes do.
+      if (const std::string id = *route == "/view/{id}" ? url.substr(6) : ""; isValidId(id)) {
+        Failure failure;
+        bool suspended = false;
+        if (!findDag(c, req, id, failure, suspended)) {
+          if (suspended) return MHD_YES;
+          if (failure.kind == FailureKind::Validating) return sendFailure(c, req, id, failure);
+        }
+      }
       return sendViewer(c, req, viewer.answer(url, catalog));
     }
     if (url == "/v1/builds" || url == "/v1/builds/") {
@@ -1014,6 +1091,25 @@ struct Server::State {
         "# HELP svodag_preview_steps_total Traversal steps of those rays (their cost).\n# TYPE "
         "svodag_preview_steps_total counter\n";
     out += "svodag_preview_steps_total " + std::to_string(previewSteps.load()) + "\n";
+    const ValidationCounts validations = catalog.counts();
+    size_t waiting = 0;
+    {
+      std::lock_guard lock(waitersMutex);
+      waiting = waiters.size();
+    }
+    out +=
+        "# HELP svodag_validations_started_total Validations of DAG files begun.\n# TYPE "
+        "svodag_validations_started_total counter\n";
+    out += "svodag_validations_started_total " + std::to_string(validations.started) + "\n";
+    out +=
+        "# HELP svodag_validations DAG files queued for a validator, and being validated.\n# "
+        "TYPE svodag_validations gauge\n";
+    out += "svodag_validations{state=\"queued\"} " + std::to_string(validations.queued) + "\n";
+    out += "svodag_validations{state=\"running\"} " + std::to_string(validations.running) + "\n";
+    out +=
+        "# HELP svodag_validation_waiting_requests Requests waiting for a validation's verdict.\n# "
+        "TYPE svodag_validation_waiting_requests gauge\n";
+    out += "svodag_validation_waiting_requests " + std::to_string(waiting) + "\n";
     out += "# HELP svodag_builds Builds by state.\n# TYPE svodag_builds gauge\n";
     for (const auto& [state, count] : jobs.countsByState())
       out += "svodag_builds{state=\"" + state + "\"} " + std::to_string(count) + "\n";
@@ -1077,6 +1173,10 @@ struct Server::State {
       for (Connection* connection : connections)
         if (!connection->answering && connection->deadline < now)
           ::shutdown(connection->fd, SHUT_RDWR);
+      lock.unlock();
+      // Past their wait for a validation: answered 503 now.
+      resumeWaiting([&](const Waiter& w) { return w.until <= now; });
+      lock.lock();
     }
   }
 
@@ -1220,6 +1320,14 @@ Server::Server(ServerConfig config, Catalog& catalog, JobRunner& jobs)
 
 Server::~Server() {
   State& s = *state_;
+  s.catalog.onValidated(nullptr);
+  {
+    // No connection stays suspended (libmicrohttpd cannot stop with one):
+    // each is answered 503 now.
+    std::lock_guard lock(s.waitersMutex);
+    s.closing = true;
+  }
+  s.resumeWaiting([](const State::Waiter&) { return true; });
   if (s.watchdog.joinable()) {
     {
       std::lock_guard lock(s.connectionsMutex);
@@ -1272,12 +1380,12 @@ void Server::start() {
   State& s = *state_;
   const int fd = listenOn(s.config);
   s.daemon = MHD_start_daemon(
-      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO, 0, nullptr, nullptr,
-      &State::access, &s, MHD_OPTION_LISTEN_SOCKET, fd, MHD_OPTION_THREAD_POOL_SIZE,
-      unsigned(std::max(1, s.config.threads)), MHD_OPTION_CONNECTION_LIMIT,
-      unsigned(s.config.maxConnections), MHD_OPTION_PER_IP_CONNECTION_LIMIT,
-      unsigned(std::max(1, s.config.maxConnectionsPerIp)), MHD_OPTION_CONNECTION_TIMEOUT,
-      unsigned(s.config.timeoutSeconds),
+      MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_ERROR_LOG | MHD_USE_TURBO | MHD_ALLOW_SUSPEND_RESUME,
+      0, nullptr, nullptr, &State::access, &s, MHD_OPTION_LISTEN_SOCKET, fd,
+      MHD_OPTION_THREAD_POOL_SIZE, unsigned(std::max(1, s.config.threads)),
+      MHD_OPTION_CONNECTION_LIMIT, unsigned(s.config.maxConnections),
+      MHD_OPTION_PER_IP_CONNECTION_LIMIT, unsigned(std::max(1, s.config.maxConnectionsPerIp)),
+      MHD_OPTION_CONNECTION_TIMEOUT, unsigned(s.config.timeoutSeconds),
       // Room for the request's headers and the response's; past the limit
       // refuseMessage says 431, far past it libmicrohttpd does.
       MHD_OPTION_CONNECTION_MEMORY_LIMIT, size_t(2 * s.config.maxRequestHeaderBytes + 16384),
@@ -1292,6 +1400,10 @@ void Server::start() {
   const MHD_DaemonInfo* info = MHD_get_daemon_info(s.daemon, MHD_DAEMON_INFO_BIND_PORT);
   s.port = info ? int(info->port) : s.config.port;
   s.watchdog = std::thread([&s] { s.watch(); });
+  // A validation's end answers the requests waiting for it.
+  s.catalog.onValidated([&s](const std::string& id) {
+    s.resumeWaiting([&](const State::Waiter& w) { return w.id == id; });
+  });
 }
 
 int Server::port() const { return state_->port; }

@@ -34,6 +34,10 @@ struct ServerConfig {
   int requestTimeoutSeconds = 300;
   size_t maxRequestHeaderBytes = 16384;  // request line and headers; more: 431
   int threads = 2;
+  // A request for a DAG being validated (new or changed) waits this long
+  // for the verdict, its connection suspended (no HTTP thread held), then
+  // is answered 503 with Retry-After. 0: answered at once.
+  int validationWaitSeconds = 10;
   int maxPreviewPixels = 2048 * 2048;
   // Cached previews kept on disk (ROOT/.svodag-serve/previews); past either
   // limit the least recently written go first.

@@ -10,9 +10,11 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "service/catalog.h"
 #include "service/jobs.h"
+#include "tests/support/held_validation.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
@@ -40,7 +42,7 @@ class ServerTest : public ::testing::Test {
     startServer(RunnerConfig::kDefaultDiskReserve);
   }
   // (Re)starts the server and its runner, keeping the catalog.
-  void startServer(uint64_t diskReserveBytes) {
+  void startServer(uint64_t diskReserveBytes, int validationWaitSeconds = 10) {
     server.reset();
     jobs.reset();
     RunnerConfig runner;
@@ -52,6 +54,7 @@ class ServerTest : public ::testing::Test {
     config.root = dir + "/root";
     config.inputs = dir + "/inputs";
     config.port = 0;
+    config.validationWaitSeconds = validationWaitSeconds;
     server = std::make_unique<Server>(config, *catalog, *jobs);
     server->start();
   }
@@ -96,9 +99,11 @@ class ServerTest : public ::testing::Test {
 TEST_F(ServerTest, TheRoutesOfTheApi) {
   EXPECT_EQ(request("GET", "/healthz").status, 200u);
   EXPECT_EQ(request("HEAD", "/metrics").status, 200u);
+  catalog->await("broken");  // the listing does not wait for its validation
   const Response list = request("GET", "/v1/dags");
   EXPECT_EQ(list.status, 200u);
-  EXPECT_EQ(list.json(), nlohmann::json::parse(R"({"dags":[]})"));  // the broken file is not listed
+  EXPECT_EQ(list.json(), nlohmann::json::parse(
+                             R"({"dags":[],"validating":[]})"));  // the broken file is not listed
   EXPECT_EQ(request("GET", "/v1/dags/").status, 200u);
   EXPECT_EQ(request("OPTIONS", "/anything").status, 204u);
   EXPECT_EQ(request("GET", "/nowhere").status, 404u);
@@ -203,6 +208,82 @@ TEST_F(ServerTest, AJsonBodyIsToldByItsMediaTypeInAnyCase) {
             404u);
   EXPECT_EQ(request("POST", "/v1/builds", body, "Content-Type: application/jsonx\r\n").status,
             400u);
+}
+
+using testing::gatedDescriber;
+using testing::ValidationGate;
+
+// The value of the metric line that starts with `name ` in /metrics.
+std::string metric(const std::string& metrics, const std::string& name) {
+  const size_t at = metrics.find("\n" + name + " ");
+  if (at == std::string::npos) return "";
+  const size_t from = at + name.size() + 2;
+  return metrics.substr(from, metrics.find('\n', from) - from);
+}
+
+// Requests for a DAG being validated wait for its one validation with no
+// HTTP thread held: twelve of them on a server of two threads, and the
+// server still answers everything else; once it ends, all twelve get the
+// DAG. Each validated it on its own HTTP thread: three clients were all
+// the threads and the listing waited for them.
+TEST_F(ServerTest, RequestsForADagBeingValidatedWaitWithoutAThread) {
+  testing::writeFullDag(dir + "/root/held.svdag", 4);
+  server.reset();
+  auto gate = std::make_shared<ValidationGate>();
+  catalog = std::make_unique<Catalog>(dir + "/root", 2, gatedDescriber(gate, "held"));
+  startServer(RunnerConfig::kDefaultDiskReserve,
+              300);  // longer than any test: they wait for the gate
+  std::vector<std::thread> clients;
+  std::vector<Response> answers(12);
+  for (size_t k = 0; k < answers.size(); ++k)
+    clients.emplace_back([&, k] { answers[k] = request("GET", "/v1/dags/held/meta"); });
+  // Until all twelve wait (each poll is itself answered meanwhile).
+  std::string metrics;
+  for (int polls = 0; polls < 6000; ++polls) {
+    metrics = request("GET", "/metrics").body;
+    if (metric(metrics, "svodag_validation_waiting_requests") == "12") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_EQ(metric(metrics, "svodag_validation_waiting_requests"), "12") << metrics;
+  EXPECT_EQ(request("GET", "/healthz").status, 200u);
+  EXPECT_EQ(request("GET", "/v1/dags/broken").status, 500u);  // another file's verdict meanwhile
+  const Response list = request("GET", "/v1/dags");
+  EXPECT_EQ(list.status, 200u);
+  EXPECT_EQ(list.json()["validating"], nlohmann::json::parse(R"(["held"])")) << list.body;
+  // One validation of held, however many asked.
+  EXPECT_EQ(gate->enteredSoFar(), 1);
+  EXPECT_EQ(catalog->counts().queued, 0u);
+  gate->release();
+  for (std::thread& t : clients) t.join();
+  for (const Response& r : answers) {
+    EXPECT_EQ(r.status, 200u) << r.body;
+    EXPECT_EQ(r.json()["id"], "held");
+  }
+  EXPECT_EQ(gate->enteredSoFar(), 1);
+}
+
+// Past its wait a request for a DAG still being validated is answered 503
+// with Retry-After, saying so, and the DAG is not listed yet.
+TEST_F(ServerTest, ADagStillBeingValidatedPastTheWaitIs503) {
+  testing::writeFullDag(dir + "/root/held.svdag", 4);
+  server.reset();
+  auto gate = std::make_shared<ValidationGate>();
+  catalog = std::make_unique<Catalog>(dir + "/root", 1, gatedDescriber(gate, "held"));
+  for (int wait : {0, 1}) {
+    startServer(RunnerConfig::kDefaultDiskReserve, wait);
+    for (const char* suffix : {"", "/meta", "/preview.png"}) {
+      const Response r = request("GET", std::string("/v1/dags/held") + suffix);
+      EXPECT_EQ(r.status, 503u) << suffix << " " << r.body;
+      EXPECT_NE(r.head.find("Retry-After: "), std::string::npos) << r.head;
+      EXPECT_EQ(r.json()["error"], "the DAG held is being validated; ask again in a moment");
+      EXPECT_EQ(r.json()["validating"], true);
+    }
+  }
+  EXPECT_EQ(request("GET", "/v1/dags").json()["dags"], nlohmann::json::array());
+  EXPECT_EQ(gate->enteredSoFar(), 1);
+  gate->release();
+  catalog->await("held");
+  EXPECT_EQ(request("GET", "/v1/dags/held/meta").status, 200u);
 }
 
 TEST_F(ServerTest, MetricsCountByRouteTemplate) {

@@ -87,10 +87,7 @@ ViewerReply ViewerFiles::answer(const std::string& url, Catalog& catalog) const 
       return failure(FailureKind::BadName,
                      "not a valid DAG id (1..128 of A-Z a-z 0-9 _ . -, not starting with '.')");
     Failure why;
-    if (!catalog.find(id, &why))
-      return failure(why.kind, why.kind == FailureKind::NotFound
-                                   ? "no DAG " + id
-                                   : "the DAG " + id + " is not valid: " + why.message);
+    if (!catalog.find(id, &why)) return failure(why.kind, dagFailureMessage(id, why));
     return file("view.html");
   }
   return file(url.substr(5));  // "/web/"

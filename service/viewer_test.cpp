@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "formats/svdag.h"
 #include "service/catalog.h"
+#include "tests/support/held_validation.h"
 #include "tests/support/scratch_dir.h"
 
 namespace svodag::service {
@@ -23,13 +24,7 @@ class ViewerTest : public ::testing::Test {
   void SetUp() override {
     fs::create_directories(root);
     fs::create_directories(web);
-    // A valid DAG of depth 3, one full node over one full brick.
-    const std::vector<uint32_t> node = {0xff, 0, 0, 0, 0, 0, 0, 0, 0};
-    const uint64_t leaf = ~uint64_t{0};
-    const std::vector<LevelSource> levels = {
-        {std::span(reinterpret_cast<const uint8_t*>(node.data()), node.size() * 4), {}, 1},
-        {std::span(reinterpret_cast<const uint8_t*>(&leaf), sizeof leaf), {}, 1}};
-    writeSvdagLevels(root + "/cube.svdag", 3, levels, {{0, 0, 0}, 1.0}, 512, "{}");
+    testing::writeFullDag(root + "/cube.svdag", 3, "{}");  // one full node over one full brick
     write(root + "/broken.svdag",
           "not a DAG, and long enough to be read as the header of one .....");
     write(web + "/index.html", "<!doctype html>index");
@@ -75,6 +70,7 @@ TEST_F(ViewerTest, PagesCarryThePolicyAndFilesTheirType) {
   EXPECT_NE(policy.find("script-src 'self'"), std::string::npos);
   EXPECT_EQ(policy.find("unsafe"), std::string::npos);
   EXPECT_EQ(header(index, "Referrer-Policy"), "no-referrer");
+  catalog.await("cube");  // the server waits so before it asks the viewer
   const ViewerReply view = viewer.answer("/view/cube", catalog);
   ASSERT_FALSE(view.failure);
   EXPECT_EQ(view.body, "<!doctype html>view");
@@ -91,6 +87,7 @@ TEST_F(ViewerTest, AViewNeedsAValidDag) {
   Catalog catalog(root);
   ViewerFiles viewer(web);
   EXPECT_EQ(failureOf(viewer.answer("/view/absent", catalog)), FailureKind::NotFound);
+  catalog.await("broken");
   EXPECT_EQ(failureOf(viewer.answer("/view/broken", catalog)), FailureKind::InvalidFile);
   EXPECT_EQ(failureOf(viewer.answer("/view/.hidden", catalog)), FailureKind::BadName);
   EXPECT_EQ(failureOf(viewer.answer("/view/", catalog)), FailureKind::BadName);

@@ -24,7 +24,7 @@ mkdir "$work/root"
 "$svodag" convert "$work/root/avocado.svdag" -o "$work/root/cavocado.svdag" --encoding compact
 
 SVODAG_CRASH_AT=svdag-expand-compact:1 start_server --root "$work/root"
-expect 200 GET /v1/dags
+wait_validated
 for id in c48 c8; do
   grep -q "\"id\":\"$id\"" "$work/body" || fail "$id is not listed: $(cat "$work/body")"
 done

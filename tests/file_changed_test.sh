@@ -29,7 +29,7 @@ grep -q "scan.ply: the file changed or shrank while being read" "$work/build.err
 root=$work/root
 mkdir -p "$root"
 "$svodag" build "$mesh" -o "$root/keep.svdag" --depth 7 2>/dev/null
-cp "$root/keep.svdag" "$root/cut.svdag"
+cp "$root/keep.svdag" "$work/cut.svdag" # into the root once the server has validated the others
 cp "$root/keep.svdag" "$root/traced.svdag"
 # A server on $root whose first pass at STOP_AT (NAME:N) stops it or its child.
 start_held() { SVODAG_CRASH_AT=$1:stop start_server --root "$root" --timeout 5; }
@@ -37,9 +37,14 @@ status() { curl -s -o "$work/body" -w '%{http_code}' "$base$1"; }
 
 # held_request STOP_AT PATH FILE [renderer]: GET PATH on a server held at
 # STOP_AT (or its preview's renderer, a child, held there), FILE cut short
-# meanwhile; the request must fail with 500 and say why.
+# meanwhile; the request must fail with 500 and say why. $arrive, when set,
+# runs once the server has validated the DAGs it found at start.
 held_request() {
   start_held "$1"
+  if [ -n "${arrive:-}" ]; then
+    wait_validated
+    eval "$arrive"
+  fi
   status "$2" >"$work/code" &
   local curl_pid=$! held=$pid
   if [ "${4:-}" = renderer ]; then
@@ -53,8 +58,10 @@ held_request() {
   grep -q "the file changed or shrank while being read" "$work/body" || fail "its message: $(cat "$work/body")"
 }
 
-# Validation: the first mapping is cut.svdag's, for GET /v1/dags/cut.
-held_request file-mapped:1 /v1/dags/cut "$root/cut.svdag"
+# Validation: the server validates keep and traced at start (mappings 1
+# and 2); then cut.svdag arrives, and the third mapping is its own, for GET
+# /v1/dags/cut, which waits for that validation (the request asks first).
+arrive='mv "$work/cut.svdag" "$root/cut.svdag"' held_request file-mapped:3 /v1/dags/cut "$root/cut.svdag"
 [ "$(status /v1/dags)" = 200 ] || fail "the listing after it: $(cat "$work/body")"
 grep -q '"id":"keep"' "$work/body" || fail "the listing lacks the whole DAG: $(cat "$work/body")"
 [ "$(status /v1/dags/keep)" = 200 ] && cmp -s "$work/body" "$root/keep.svdag" || fail "another DAG is not served"

@@ -158,10 +158,15 @@ stop d
 
 # --- a DAG that cannot be described is refused for its own id only -------------
 # The first description the server makes throws (an exception no caller
-# expects); the listing makes it, for "0", the first id in sorted order.
+# expects); its start-up scan makes it, for "0", the first id in sorted order.
 cp "$root/bunny.svdag" "$root/0.svdag"
 SVODAG_CRASH_AT=catalog-describe:1:throw start c
-expect 200 "$base_c/v1/dags"
+listed_all() { # BASE: the listing names no DAG being validated
+  expect 200 "$1/v1/dags"
+  seen=$(cat "$work/body")
+  grep -q '"validating":\[\]' "$work/body"
+}
+wait_until "the server never validated its root" listed_all "$base_c"
 grep -q '"id":"bunny"' "$work/body" || fail "the listing lost bunny: $(cat "$work/body")"
 grep -q '"id":"0"' "$work/body" && fail "a DAG that could not be described is listed"
 expect 500 "$base_c/v1/dags/0"

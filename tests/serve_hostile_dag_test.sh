@@ -45,7 +45,7 @@ alive() {
 # Twice: the crash came back at every restart.
 for run in 1 2; do
   start_server --root "$root"
-  expect 200 GET /v1/dags
+  wait_validated
   grep -q '"id":"good"' "$work/body" || fail "run $run: the good DAG is not listed: $(cat "$work/body")"
   for id in "${!fault[@]}"; do
     grep -q "\"id\":\"$id\"" "$work/body" && fail "run $run: the bad DAG $id is listed"

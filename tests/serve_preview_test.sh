@@ -42,7 +42,7 @@ PY
 preview() { echo "/v1/dags/$1/preview.png?width=$2&height=64"; }
 alive() { # the server still lists and serves the DAGs
   kill -0 "$pid" || fail "the server died"
-  expect 200 GET /v1/dags
+  wait_validated
   grep -q '"id":"keep"' "$work/body" || fail "the listing lacks keep: $(cat "$work/body")"
   expect 200 GET /v1/dags/keep
   cmp -s "$work/body" "$root/keep.svdag" || fail "keep is not served whole"

@@ -49,7 +49,7 @@ serve_here
 # --- health, metrics, listing ---------------------------------------------------
 expect 200 GET /healthz
 grep -q '"ok"' "$work/body" || fail "healthz body"
-expect 200 GET /v1/dags
+wait_validated
 grep -q '"id":"bunny"' "$work/body" || fail "the DAG is not listed: $(cat "$work/body")"
 grep -q '"depth":8' "$work/body" || fail "listing lacks the depth"
 grep -q 'evil' "$work/body" && fail "a symlink out of the root is listed"

@@ -152,6 +152,15 @@ expect() { # expect STATUS METHOD PATH [curl args...]
   got=$(code "$@")
   [ "$got" = "$want" ] || fail "$1 $2: status $got, expected $want: $(head -c 300 "$work/body" | tr -cd "[:print:]")"
 }
+no_validation_pending() { # the listing (in $work/body) names no DAG being validated
+  expect 200 GET /v1/dags
+  seen=$(head -c 300 "$work/body")
+  grep -q '"validating":\[\]' "$work/body"
+}
+# wait_validated: until GET /v1/dags names no DAG being validated, its body
+# in $work/body. A server validates the DAGs it finds at start, and any new
+# or changed one, in the background; the listing never waits for them.
+wait_validated() { wait_until "the server never validated the DAGs of its root" no_validation_pending; }
 has_child() { # [WAITED_PID]: the server's first child in $child
   child=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
   [ -n "$child" ] && return 0

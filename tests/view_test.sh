@@ -37,7 +37,7 @@ cp "$work/root/bunny.svdag" "$work/root/a\"b'c.svdag"
 
 # The viewer's files from beside the binary (the build tree's share/svodag/web).
 start_server --root "$work/root"
-expect 200 GET /v1/dags
+wait_validated
 [ "$(grep -o '"id":' "$work/body" | wc -l)" = 6 ] || fail "/v1/dags lists names that are no DAG id: $(cat "$work/body")"
 # Every answer, errors included, says nosniff and has a policy, once each.
 for request in "GET /" "GET /view/bunny" "GET /web/view.js" "HEAD /web/view.js -I" "GET /web/nothing.js" "GET /view/nothing" \
