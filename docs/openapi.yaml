@@ -87,7 +87,7 @@ components:
       description: the server failed, or the DAG under the root is not valid (the message says why)
       content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
     Unavailable:
-      description: busy (out of file descriptors, or another preview being rendered); header Retry-After
+      description: 'busy (out of file descriptors, or another preview being rendered), or the DAG is being validated (a new or changed file, past --validation-wait; the body says "validating": true); header Retry-After'
       content: {application/json: {schema: {$ref: '#/components/schemas/Error'}}}
   parameters:
     DagId:
@@ -107,6 +107,7 @@ paths:
       responses:
         '200': {description: the page, content: {text/html: {schema: {type: string}}}}
         '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}
@@ -172,7 +173,9 @@ paths:
       summary: Prometheus text format
       description: |
         svodag_http_requests_total{route,status}, svodag_http_response_bytes_total,
-        svodag_builds{state}, svodag_build_duration_seconds (histogram).
+        svodag_builds{state}, svodag_build_duration_seconds (histogram),
+        svodag_validations_started_total, svodag_validations{state: queued, running},
+        svodag_validation_waiting_requests.
       responses:
         '200': {description: metrics, content: {text/plain: {schema: {type: string}}}}
         '400': {$ref: '#/components/responses/BadRequest'}
@@ -182,6 +185,10 @@ paths:
   /v1/dags:
     get:
       summary: the DAGs under --root (valid files only)
+      description: |
+        Never waits for a validation: new and changed files are queued for
+        the server's validators and named in `validating` until their
+        verdict (then listed, or left out when they are not valid).
       responses:
         '200':
           description: the list
@@ -189,8 +196,10 @@ paths:
             application/json:
               schema:
                 type: object
+                required: [dags, validating]
                 properties:
                   dags: {type: array, items: {$ref: '#/components/schemas/Dag'}}
+                  validating: {type: array, items: {type: string}, description: ids of the files queued or being validated}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}
@@ -210,7 +219,9 @@ paths:
         Content-Length, Accept-Ranges and Cache-Control (public, no-cache)
         come with it. A DAG is served only once it has been validated in
         full; builds rename whole files into place, so a half-written DAG is
-        never served.
+        never served. A request for a new or changed file waits up to
+        --validation-wait seconds (default 10) for its validation, holding
+        no server thread, then is 503 with Retry-After.
       parameters:
         - {name: Range, in: header, schema: {type: string, example: 'bytes=0-4095'}}
         - {name: If-None-Match, in: header, schema: {type: string}}
@@ -242,7 +253,7 @@ paths:
         '304': {description: not modified}
         '404': {description: no such DAG}
         '416': {description: no range inside the file (Content-Range bytes */SIZE)}
-        '503': {description: busy (Retry-After)}
+        '503': {description: 'busy, or the DAG is being validated (Retry-After)'}
         '400': {description: 'malformed request or range, invalid id'}
         '431': {description: the request line and headers exceed 16 KiB}
         '500': {description: 'the file under the root is not a valid DAG, or the server failed'}
@@ -298,6 +309,7 @@ paths:
                               xxh3: {type: string, description: "the table entry's checksum, XXH3-64 of the section's bytes, 16 hex digits (the viewer checks what it fetched against it)"}
                   metadata: {type: object}
         '404': {$ref: '#/components/responses/NotFound'}
+        '503': {$ref: '#/components/responses/Unavailable'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '431': {$ref: '#/components/responses/HeadersTooLarge'}
         '500': {$ref: '#/components/responses/ServerError'}
