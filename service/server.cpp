@@ -90,6 +90,7 @@ struct Request {
   // it, or with the verdict on the file it asked for (Catalog::find).
   std::optional<std::chrono::steady_clock::time_point> waitUntil;
   std::optional<FileIdentity> askedFor;
+  bool resumedAtClose = false;  // waiting when the server stopped: it waits for this answer
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
     if (arriving) --*arriving;
@@ -254,12 +255,15 @@ struct Server::State {
   // Requests suspended until a DAG's validation ends or their wait runs out.
   struct Waiter {
     MHD_Connection* connection;
+    Request* request;
     std::string id;
     std::chrono::steady_clock::time_point until;
   };
   std::mutex waitersMutex;
   std::vector<Waiter> waiters;
-  bool closing = false;  // the server stops: no request waits any more
+  bool closing = false;      // the server stops: no request waits any more
+  int answeringAtClose = 0;  // requests resumed then, not yet answered
+  std::condition_variable answeredAtClose;
 
   State(ServerConfig c, Catalog& cat, JobRunner& j)
       : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
@@ -368,7 +372,7 @@ struct Server::State {
     dag = catalog.find(id, &failure, &req.askedFor);
     if (dag || failure.kind != FailureKind::Validating || closing) return dag;
     MHD_suspend_connection(c);
-    waiters.push_back({c, id, *req.waitUntil});
+    waiters.push_back({c, &req, id, *req.waitUntil});
     suspended = true;
     return dag;
   }
@@ -1306,6 +1310,11 @@ struct Server::State {
     auto* req = static_cast<Request*>(*context);
     if (!req) return;
     self->completed(*req, how);
+    if (req->resumedAtClose) {
+      std::lock_guard lock(self->waitersMutex);
+      --self->answeringAtClose;
+      self->answeredAtClose.notify_all();
+    }
     if (!req->uploadPath.empty()) {
       std::error_code ignored;
       std::filesystem::remove(req->uploadPath, ignored);  // an upload never handed to a job
@@ -1323,11 +1332,19 @@ Server::~Server() {
   s.catalog.onValidated(nullptr);
   {
     // No connection stays suspended (libmicrohttpd cannot stop with one):
-    // each is answered 503 now.
-    std::lock_guard lock(s.waitersMutex);
+    // each is answered 503 before the daemon stops. Bounded: a client that
+    // reads nothing must not hold the stop.
+    std::unique_lock lock(s.waitersMutex);
     s.closing = true;
+    for (const State::Waiter& w : s.waiters) {
+      w.request->resumedAtClose = true;  // suspended: no libmicrohttpd thread touches it
+      MHD_resume_connection(w.connection);
+    }
+    s.answeringAtClose = int(s.waiters.size());
+    s.waiters.clear();
+    s.answeredAtClose.wait_for(lock, std::chrono::seconds(5),
+                               [&] { return s.answeringAtClose <= 0; });
   }
-  s.resumeWaiting([](const State::Waiter&) { return true; });
   if (s.watchdog.joinable()) {
     {
       std::lock_guard lock(s.connectionsMutex);

@@ -11,7 +11,8 @@
 #   - the listing does not wait: it names what is being validated;
 #   - a file replaced again and again while it is validated is validated
 #     once more after, not once per listing;
-#   - a server stops at once with a validation held.
+#   - a server stops at once with a validation held, answering the
+#     requests that wait for it 503.
 # (A compact file of 66 MB took 7-10 s to validate, one of 600 MB a minute,
 # on the HTTP thread of each request that asked.)
 #   tests/serve_validation_test.sh SVODAG SVODAG_SERVE MESH
@@ -100,8 +101,21 @@ expect 200 GET /v1/dags/held/meta
 grep -q '"depth":7' "$work/body" || fail "held is not its last version: $(head -c 300 "$work/body")"
 
 # --- a server stops at once with a validation held -----------------------------
+# Its waiting requests are answered 503 (none is left suspended, which
+# libmicrohttpd cannot stop with), and the held validator is not waited for.
 stop_server
-SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root"
+SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
 held
-stop_server # returns: the held validator is not waited for
+clients=()
+for k in 1 2 3; do
+  curl -s --max-time 300 -o "$work/stopping-$k" -w '%{http_code}' "$base/v1/dags/held/meta" >"$work/stopping-status-$k" &
+  clients+=($!)
+done
+pids+=("${clients[@]}")
+wait_until "the three requests never all waited" metric_is svodag_validation_waiting_requests 3
+stop_server
+wait "${clients[@]}"
+for k in 1 2 3; do
+  [ "$(cat "$work/stopping-status-$k")" = 503 ] || fail "a request waiting when the server stopped: $(cat "$work/stopping-status-$k") $(cat "$work/stopping-$k")"
+done
 echo "serve_validation_test: ok"
