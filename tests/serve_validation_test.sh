@@ -75,7 +75,7 @@ stop_server
 # One validator: held (first in order) is held, other waits behind it.
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 1
 held
-for path in /v1/dags/held /v1/dags/held/meta "/v1/dags/held/preview.png?width=8&height=8"; do
+for path in /v1/dags/held /v1/dags/held/meta "/v1/dags/held/preview.png?width=8&height=8" /view/held; do
   expect 503 GET "$path"
   [ -n "$(header Retry-After)" ] || fail "GET $path: 503 without Retry-After"
   grep -q '"error":"the DAG held is being validated; ask again in a moment"' "$work/body" || fail "GET $path: $(cat "$work/body")"
