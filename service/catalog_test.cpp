@@ -212,6 +212,20 @@ TEST_F(CatalogTest, AFileChangingWhileValidatedIsValidatedOnceMore) {
   EXPECT_EQ(catalog.counts().started, 2u);
 }
 
+// A validation that fails for want of memory is not the file's fault: the
+// requests that waited for it are told Unavailable, with the file's name.
+TEST_F(CatalogTest, AValidationOutOfMemoryIsUnavailableNotInvalid) {
+  writeDag(root + "/oom.svdag", 3);
+  Catalog catalog(root, 1,
+                  [](const std::string&, const std::string&, const struct stat&, int) -> DagInfo {
+                    throw std::bad_alloc();
+                  });
+  const Failure failure = failureOf(catalog, "oom");
+  EXPECT_EQ(failure.kind, FailureKind::Unavailable);
+  EXPECT_EQ(failure.message, "out of memory while validating oom.svdag");
+  EXPECT_TRUE(catalog.list().dags.empty());
+}
+
 // A catalogue that goes while a validation runs does not wait for it.
 TEST_F(CatalogTest, ACatalogueGoesWithoutWaitingForAValidation) {
   writeDag(root + "/held.svdag", 3);
