@@ -67,8 +67,11 @@ struct CompactTransformTables {
 };
 
 // At a fixed address, not behind a pointer: the walk's lookups then need no
-// register to hold the tables (its loop is short of registers).
-inline const CompactTransformTables kCompactTransformTables = CompactTransformTables::build();
+// register to hold the tables (its loop is short of registers). Hidden:
+// each library has its own copy, addressed from the code (lea), not
+// through the global offset table (a load the loop spilled and reloaded).
+[[gnu::visibility("hidden")]] inline const CompactTransformTables kCompactTransformTables =
+    CompactTransformTables::build();
 inline const CompactTransformTables& CompactTransformTables::get() {
   return kCompactTransformTables;
 }
