@@ -807,6 +807,79 @@ TEST(Render, TheNormalChannelFollowsTheNormalsKey) {
   }
 }
 
+TEST(Render, BrickBlocksGiveTheTracersBricksAndReadABlockOnceForItsNeighbours) {
+  // Forwarding, counting the calls of bricksAt.
+  struct Counting : Forwarding {
+    using Forwarding::Forwarding;
+    mutable uint64_t calls = 0;
+    std::optional<std::array<uint64_t, 8>> bricksAt(
+        const std::array<int64_t, 3>& corner) const override {
+      ++calls;
+      return inner.bricksAt(corner);
+    }
+  };
+  const Vec3 centre = {64.3, 63.83, 64.41};
+  const Dag ball = dagOf(7, ballOf(centre, 25));
+  const auto tracer = makeDagTracer(ball.view());
+  // Every block of the grid and past its edges, each right after the one 16
+  // voxels before it on x, y or z (the same place of the 64), and again.
+  Counting counting(*tracer);
+  BrickBlocks blocks;
+  uint64_t asked = 0;
+  int differ = 0;
+  for (int64_t z = -8; z < 136; z += 4)
+    for (int64_t y = -8; y < 136; y += 4)
+      for (int64_t x = -8; x < 136; x += 4)
+        for (const std::array<int64_t, 3>& before :
+             {std::array<int64_t, 3>{x - 16, y, z}, {x, y - 16, z}, {x, y, z - 16}}) {
+          const std::array<int64_t, 3> corner = {x, y, z};
+          ASSERT_EQ(blocks.at(counting, before), tracer->bricksAt(before));
+          const uint64_t calls = counting.calls;
+          ASSERT_EQ(blocks.at(counting, corner), tracer->bricksAt(corner))
+              << x << "," << y << "," << z;
+          EXPECT_EQ(counting.calls, calls + 1);  // the place held the block before
+          ASSERT_EQ(blocks.at(counting, corner), tracer->bricksAt(corner));
+          EXPECT_EQ(counting.calls, calls + 1);  // held now
+          differ += tracer->bricksAt(before) != tracer->bricksAt(corner);
+          asked += 3;
+        }
+  EXPECT_GT(differ, 1000);  // so a place read without its corner gives wrong bricks
+  EXPECT_EQ(asked, 3u * 3 * 36 * 36 * 36);
+
+  // A render with smooth normals reads a block once for the neighbouring
+  // hits that share it, and shades as occupancyNormal from the tracer's
+  // own bricks.
+  const WorldTransform identity;
+  Scene scene = lookAt({150, 90, 170}, {64, 64, 64}, {0, 1, 0}, 96);
+  scene.threads = 1;
+  scene.effects.normals = Normals::Smooth;
+  const Counting rendering(*tracer);
+  RenderStats stats;
+  const Image image = render(rendering, identity, scene, &stats);
+  const CameraRays camera = cameraRays(scene, identity, framingBox(rendering));
+  int hits = 0, smooth = 0;
+  for (int y = 0; y < scene.height; ++y)
+    for (int x = 0; x < scene.width; ++x) {
+      const size_t p = pixelOf(image, x, y);
+      if (image.alpha[p] == 0) continue;
+      ++hits;
+      const RayHit h = tracer->trace(camera.eye, camera.direction(x, y));
+      ASSERT_TRUE(h.hit);
+      if (h.normalSign == 0) continue;
+      Vec3 face{0, 0, 0};
+      face[size_t(h.axis)] = double(h.normalSign);
+      const std::optional<Vec3> n =
+          occupancyNormal(*tracer, h.voxel, sub(face, camera.direction(x, y)));
+      const Vec3 shaded = {image.normal[p * 3], image.normal[p * 3 + 1], image.normal[p * 3 + 2]};
+      const Vec3 expected = n ? *n : face;
+      for (size_t a = 0; a < 3; ++a) ASSERT_EQ(shaded[a], float(expected[a])) << x << "," << y;
+      ++smooth;
+    }
+  ASSERT_GT(hits, 2000);
+  EXPECT_GT(smooth, hits * 9 / 10);
+  EXPECT_LT(rendering.calls, uint64_t(smooth) / 3);
+}
+
 TEST(Render, SamplesPerPixelSmoothEdgesAndGiveTheSameBytesOnAnyThreadCount) {
   std::vector<Solid> solids = {{{10, 10, 10}, {40, 30, 20}}, {{60, 5, 60}, {61, 100, 61}}};
   addScatteredVoxels(solids, 5, 300);

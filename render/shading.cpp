@@ -84,14 +84,18 @@ void symmetricEigen(std::array<std::array<double, 3>, 3> m, std::array<double, 3
   }
 }
 
-}  // namespace
-
-std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
-                                    const Vec3& towards) {
-  // The 8x8x8 voxels from a multiple of 4 that hold the neighbourhood.
+// The corner of the 8x8x8 voxels from a multiple of 4 that hold the
+// neighbourhood of voxel v.
+std::array<int64_t, 3> blockCorner(const std::array<int64_t, 3>& v) {
   std::array<int64_t, 3> corner;
   for (size_t a = 0; a < 3; ++a) corner[a] = (v[a] - kReach) >> 2 << 2;
-  const std::optional<std::array<uint64_t, 8>> bricks = tracer.bricksAt(corner);
+  return corner;
+}
+
+// The normal at v from the bricks of the block at blockCorner(v).
+std::optional<Vec3> normalFrom(const BrickBlocks::Bricks& bricks,
+                               const std::array<int64_t, 3>& corner,
+                               const std::array<int64_t, 3>& v, const Vec3& towards) {
   if (!bricks) return std::nullopt;
   // The weighted moments of the set voxels' offsets, exact in integers.
   const auto& w = planeWeights();
@@ -126,6 +130,33 @@ std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64
   Vec3 n = axes[0];
   if (dot(n, towards) < 0) n = scale(n, -1);
   return n;
+}
+
+}  // namespace
+
+const BrickBlocks::Bricks& BrickBlocks::at(const Tracer& tracer,
+                                           const std::array<int64_t, 3>& corner) {
+  // floor(c / 4) & 3 on each axis (corners below 0 too: >> is arithmetic).
+  const size_t place =
+      size_t((corner[0] >> 2 & 3) | (corner[1] >> 2 & 3) << 2 | (corner[2] >> 2 & 3) << 4);
+  Block& block = blocks_[place];
+  if (!block.read || block.corner != corner) {
+    block.bricks = tracer.bricksAt(corner);
+    block.corner = corner, block.read = true;
+  }
+  return block.bricks;
+}
+
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
+                                    const Vec3& towards) {
+  const std::array<int64_t, 3> corner = blockCorner(v);
+  return normalFrom(tracer.bricksAt(corner), corner, v, towards);
+}
+
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, BrickBlocks& blocks,
+                                    const std::array<int64_t, 3>& v, const Vec3& towards) {
+  const std::array<int64_t, 3> corner = blockCorner(v);
+  return normalFrom(blocks.at(tracer, corner), corner, v, towards);
 }
 
 Shader::Shader(const Tracer& tracer, const WorldTransform& transform, const Scene& scene,
@@ -170,7 +201,7 @@ void Shader::beam(int worker, int x0, int y0, int x1, int y1, std::span<const Ve
     // entered from the side), the eye alone too (at the silhouette).
     if (fx_.normals == Normals::Smooth && h.normalSign != 0 && h.cubeSize == 1)
       if (const std::optional<Vec3> smooth =
-              occupancyNormal(tracer_, h.voxel, sub(n, directions[i])))
+              occupancyNormal(tracer_, work.blocks, h.voxel, sub(n, directions[i])))
         n = *smooth;
     work.normal[i] = n;
     if (fx_.shadowSun && dot(n, light_) > 0)

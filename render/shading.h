@@ -33,6 +33,30 @@ namespace svodag {
 std::optional<Vec3> occupancyNormal(const Tracer& tracer, const std::array<int64_t, 3>& v,
                                     const Vec3& towards);
 
+// The 8x8x8 blocks of bricks (Tracer::bricksAt) last read, by corner: the
+// hits of a beam are neighbours, and most of them read a block a hit
+// before read (a corner is a multiple of 4 on each axis, so four voxels in
+// a row share it). Each of its 64 places holds one block, the last read of
+// those whose corners share the low two bits of x / 4, y / 4 and z / 4;
+// the bricks are the tracer's, as bricksAt gives them.
+class BrickBlocks {
+ public:
+  using Bricks = std::optional<std::array<uint64_t, 8>>;
+  const Bricks& at(const Tracer& tracer, const std::array<int64_t, 3>& corner);
+
+ private:
+  struct Block {
+    bool read = false;
+    std::array<int64_t, 3> corner{};
+    Bricks bricks;
+  };
+  std::array<Block, 64> blocks_{};
+};
+
+// occupancyNormal, its bricks from `blocks`.
+std::optional<Vec3> occupancyNormal(const Tracer& tracer, BrickBlocks& blocks,
+                                    const std::array<int64_t, 3>& v, const Vec3& towards);
+
 class Shader final : public PixelSink {
  public:
   struct alignas(64) Counts {  // one cache line per worker
@@ -58,6 +82,7 @@ class Shader final : public PixelSink {
     std::vector<double> sunVisible;
     std::vector<size_t> shadowPixel;
     std::vector<RayHit> shadowHits, aoHits;
+    BrickBlocks blocks;  // for smooth normals, kept from beam to beam
   };
 
   void shade(Counts& mine, Scratch& work, int x, int y, const RayHit& h, const Vec3& n,
