@@ -1,9 +1,12 @@
 #pragma once
 // Runs work(i) for i in [0, count) on `count` threads, the caller's among
 // them; the first exception any of them throws is rethrown once all have
-// stopped, so a failure never leaves a thread running.
+// stopped, so a failure never leaves a thread running. parallelSort: a sort
+// on those threads.
 #include <algorithm>
+#include <cstddef>
 #include <exception>
+#include <iterator>
 #include <mutex>
 #include <string>
 #include <system_error>
@@ -46,6 +49,58 @@ void onThreads(int count, Work&& work) {
   if (pool.size() + 1 == size_t(count) || count <= 1) guarded(0);
   for (auto& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
+}
+
+// The range of part `part` of `parts` of [0, count): contiguous, in order,
+// their sizes within one of each other.
+struct PartRange {
+  size_t begin, end;
+};
+inline PartRange partOf(size_t count, int parts, int part) {
+  const size_t share = (count + size_t(parts) - 1) / size_t(parts);
+  return {std::min(count, size_t(part) * share), std::min(count, size_t(part + 1) * share)};
+}
+
+// work(begin, end) for each of `threads` parts of [0, count) (partOf), each on its thread.
+template <class Work>
+void onParts(int threads, size_t count, Work&& work) {
+  onThreads(threads, [&](int t) {
+    const PartRange part = partOf(count, threads, t);
+    if (part.begin < part.end) work(part.begin, part.end);
+  });
+}
+
+// Fewer elements than this are sorted on one thread: a thread costs more.
+constexpr size_t kParallelSortLeast = 4096;
+
+// std::sort of [first, last) by `less` on up to `threads` threads: the range
+// is split at a splitter from an even sample (std::partition, one pass),
+// and each side sorted on its own threads. Where `less` orders every pair
+// (no two elements equivalent) the result is std::sort's, whatever the
+// thread count; equivalent elements end in some order, as with std::sort.
+template <class It, class Less>
+void parallelSort(It first, It last, Less less, int threads) {
+  const size_t count = size_t(last - first);
+  if (threads <= 1 || count < kParallelSortLeast) {
+    std::sort(first, last, less);
+    return;
+  }
+  const int left = threads / 2;  // threads for the part below the splitter
+  using Value = typename std::iterator_traits<It>::value_type;
+  std::vector<Value> sample;
+  const size_t samples = std::min(count, size_t(64) * size_t(threads));
+  sample.reserve(samples);
+  for (size_t k = 0; k < samples; ++k) sample.push_back(first[ptrdiff_t(k * count / samples)]);
+  const size_t at = samples * size_t(left) / size_t(threads);
+  std::nth_element(sample.begin(), sample.begin() + ptrdiff_t(at), sample.end(), less);
+  const Value splitter = sample[at];
+  const It middle = std::partition(first, last, [&](const Value& v) { return less(v, splitter); });
+  onThreads(2, [&](int side) {
+    if (side == 0)
+      parallelSort(first, middle, less, left);
+    else
+      parallelSort(middle, last, less, threads - left);
+  });
 }
 
 }  // namespace svodag

@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/little_endian.h"
 #include "core/node_starts.h"
+#include "core/parallel.h"
 #include "core/prefetch.h"
 #include "formats/compact_walk.h"
 
@@ -285,68 +286,103 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above, 
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
                                          uint8_t rootTransform, std::span<const uint32_t> order,
                                          std::span<const uint64_t> placeOf, const ByteSink& write,
-                                         int layout) {
+                                         int layout, int threads) {
+  threads = std::max(1, threads);
   const int tbits = transformBits(group);
   // The nodes are visited in stored order and their children's references
   // looked up at random: the loops ask for what they read a few steps ahead
   // (clamped, not branched on: GCC drops a prefetch under a condition).
   constexpr size_t kAhead = 32;
-  std::array<uint64_t, 65> all{}, stored{};  // references needing 1..64 bits; of them not following
+  // references needing 1..64 bits; of them not following; each thread's, then summed
+  const size_t parts = static_cast<size_t>(threads);
+  std::vector<std::array<uint64_t, 65>> all(parts), stored(parts);
   const uint64_t nodeCount = level.nodeCount();
-  for (uint64_t i = 0; i < nodeCount; ++i) {
-    const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
-    uint64_t furthestPosition = 0, furthestEnd = 0;  // compactChildFollows' furthest child
-    for (uint64_t s = 0; s < n; ++s) {
-      prefetchLine(
-          &placeOf[level.children[std::min(first + s + kAhead, level.children.size() - 1)].node]);
-      const uint64_t place = placeOf[level.children[first + s].node];
-      const uint64_t position = compact::placePosition(place);
-      const int bits = bitsFor(position << tbits | level.children[first + s].transform);
-      ++all[size_t(bits)];
-      if (s == 0 || position != furthestEnd) ++stored[size_t(bits)];
-      if (s == 0 || position > furthestPosition)
-        furthestPosition = position, furthestEnd = compact::placeEnd(place);
+  onThreads(threads, [&](int t) {
+    std::array<uint64_t, 65>& allOf = all[size_t(t)];
+    std::array<uint64_t, 65>& storedOf = stored[size_t(t)];
+    allOf = {}, storedOf = {};
+    const auto [begin, end] = partOf(nodeCount, threads, t);
+    const uint64_t lastChild = end == begin ? 0 : level.firstChild[end] - 1;
+    for (uint64_t i = begin; i < end; ++i) {
+      const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
+      uint64_t furthestPosition = 0, furthestEnd = 0;  // compactChildFollows' furthest child
+      for (uint64_t s = 0; s < n; ++s) {
+        prefetchLine(&placeOf[level.children[std::min(first + s + kAhead, lastChild)].node]);
+        const uint64_t place = placeOf[level.children[first + s].node];
+        const uint64_t position = compact::placePosition(place);
+        const int bits = bitsFor(position << tbits | level.children[first + s].transform);
+        ++allOf[size_t(bits)];
+        if (s == 0 || position != furthestEnd) ++storedOf[size_t(bits)];
+        if (s == 0 || position > furthestPosition)
+          furthestPosition = position, furthestEnd = compact::placeEnd(place);
+      }
     }
-  }
-  const CompactCoding coding = compactLevelCoding(all, stored, group, layout);
+  });
+  for (int t = 1; t < threads; ++t)
+    for (size_t b = 0; b < 65; ++b)
+      all[0][b] += all[size_t(t)][b], stored[0][b] += stored[size_t(t)][b];
+  const CompactCoding coding = compactLevelCoding(all[0], stored[0], group, layout);
 
-  // A MiB of nodes at a time, each written in place: the buffer has room for one more.
-  constexpr size_t kFlushBytes = size_t{1} << 20;
-  std::vector<uint8_t> bytes = compactLevelPrefix(coding, group, rootTransform);
-  size_t used = bytes.size();
-  bytes.resize(kFlushBytes + kNodeRoom);
-  uint64_t written = 0;  // bytes handed to `write`, prefix included
+  const std::vector<uint8_t> prefix = compactLevelPrefix(coding, group, rootTransform);
+  write(prefix);
+  // Nodes in runs of kRunNodes, a run per thread at a time, each written in
+  // place into its thread's buffer, its places first relative to the run's
+  // start; the buffers handed to `write` in order, and each run's places
+  // moved by the run's position while the threads write the next runs.
+  constexpr size_t kRunNodes = 8192;
+  struct Run {
+    size_t begin = 0, end = 0;  // in `order`
+    uint64_t position = 0;      // of its first byte in the level, past the prefix
+    std::vector<uint8_t> bytes;
+  };
+  std::vector<Run> runs(parts);
   std::vector<uint64_t> offsetOf(level.nodeCount());
-  for (size_t k = 0; k < order.size(); ++k) {
-    // Node order[k + 2a]: where its children are; order[k + a]: its
-    // children; order[k + a / 2]: their references.
-    const uint32_t far = order[std::min(k + 2 * kAhead, order.size() - 1)];
-    const uint32_t near = order[std::min(k + kAhead, order.size() - 1)];
-    const uint32_t next = order[std::min(k + kAhead / 2, order.size() - 1)];
-    prefetchLine(&level.firstChild[far]);
-    prefetchLine(&level.masks[far]);
-    prefetchLine(level.children.data() + level.firstChild[near]);
-    prefetchLine(level.children.data() + level.firstChild[near + 1] - 1);
-    for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
-      prefetchLine(&placeOf[level.children[c].node]);
-    const uint32_t i = order[k];
-    std::array<uint64_t, 8> places;
-    std::array<uint8_t, 8> transforms;
-    for (uint64_t c = level.firstChild[i], s = 0; c < level.firstChild[i + 1]; ++c, ++s) {
-      places[s] = placeOf[level.children[c].node];
-      transforms[s] = level.children[c].transform;
-    }
-    const size_t size = writeNode(bytes.data() + used, coding, group, level.masks[i], places.data(),
-                                  transforms.data());
-    offsetOf[i] = compact::place(written + used - compact::kLevelPrefixBytes, size);
-    used += size;
-    if (used >= kFlushBytes) {  // a node ends on a byte: flush between nodes
-      write({bytes.data(), used});
-      written += used;
-      used = 0;
+  auto movePlaces = [&](const Run& run) {
+    for (size_t k = run.begin; k < run.end; ++k) offsetOf[order[k]] += run.position;
+  };
+  uint64_t written = 0;  // bytes handed to `write`, past the prefix
+  for (size_t from = 0; from < order.size(); from += kRunNodes * size_t(threads)) {
+    onThreads(threads, [&](int t) {
+      Run& run = runs[size_t(t)];
+      movePlaces(run);  // the run before, whose position is known now
+      run.begin = std::min(order.size(), from + size_t(t) * kRunNodes);
+      run.end = std::min(order.size(), run.begin + kRunNodes);
+      size_t used = 0;
+      for (size_t k = run.begin; k < run.end; ++k) {
+        // Node order[k + 2a]: where its children are; order[k + a]: its
+        // children; order[k + a / 2]: their references.
+        const uint32_t far = order[std::min(k + 2 * kAhead, run.end - 1)];
+        const uint32_t near = order[std::min(k + kAhead, run.end - 1)];
+        const uint32_t next = order[std::min(k + kAhead / 2, run.end - 1)];
+        prefetchLine(&level.firstChild[far]);
+        prefetchLine(&level.masks[far]);
+        prefetchLine(level.children.data() + level.firstChild[near]);
+        prefetchLine(level.children.data() + level.firstChild[near + 1] - 1);
+        for (uint64_t c = level.firstChild[next]; c < level.firstChild[next + 1]; ++c)
+          prefetchLine(&placeOf[level.children[c].node]);
+        const uint32_t i = order[k];
+        std::array<uint64_t, 8> places;
+        std::array<uint8_t, 8> transforms;
+        for (uint64_t c = level.firstChild[i], s = 0; c < level.firstChild[i + 1]; ++c, ++s) {
+          places[s] = placeOf[level.children[c].node];
+          transforms[s] = level.children[c].transform;
+        }
+        if (run.bytes.size() < used + kNodeRoom) run.bytes.resize(2 * (used + kNodeRoom));
+        const size_t size = writeNode(run.bytes.data() + used, coding, group, level.masks[i],
+                                      places.data(), transforms.data());
+        offsetOf[i] = compact::place(used, size);
+        used += size;
+      }
+      run.position = used;  // its size, until the runs are placed
+    });
+    for (Run& run : runs) {
+      const uint64_t size = run.position;
+      run.position = written;
+      write({run.bytes.data(), size_t(size)});
+      written += size;
     }
   }
-  write({bytes.data(), used});
+  onThreads(threads, [&](int t) { movePlaces(runs[size_t(t)]); });
   return offsetOf;
 }
 

@@ -256,12 +256,13 @@ std::vector<uint32_t> compactStoredOrder(uint64_t nodes, const SymLevel& above,
 // An interior level's bytes, prefix first, its nodes in `order`, handed to
 // `write` in pieces of about a MiB; `placeOf[i]`: the place (compact::place)
 // of canonical node i of the level below. Returns each node's place, by
-// canonical index.
+// canonical index. `threads`: encode runs of nodes on that many threads at
+// once; the bytes are the same for every count.
 using ByteSink = std::function<void(std::span<const uint8_t>)>;
 std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup group,
                                          uint8_t rootTransform, std::span<const uint32_t> order,
                                          std::span<const uint64_t> placeOf, const ByteSink& write,
-                                         int layout = compact::kLayout);
+                                         int layout = compact::kLayout, int threads = 1);
 
 // encodeCompactLevel in pieces, for a level encoded from records on disk
 // (the stage's spilling path, pipeline/compact_stage.h): the bits a

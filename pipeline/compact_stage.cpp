@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cerrno>
 #include <cstring>
@@ -117,6 +118,13 @@ SymNodeKey keyAt(const SymLevel& level, uint32_t i) {
   return key;
 }
 
+// The fold of a level's classes into its distinct ones, a batch at a time:
+// the threads fold their parts of a batch at once into one open-addressed
+// table (a slot is claimed by compare-and-swap), then one thread settles
+// the batch in order, numbering its new classes as they first appear. So
+// the numbering is that of one thread folding in order, whatever the
+// thread count (the bytes do not depend on it: the canonical sort names the
+// classes, but the fold's order is kept simple to reason about).
 class NodeFolder {
  public:
   NodeFolder(FoldedLevel& out, uint64_t plainNodes, uint64_t plainWords) : out_(out) {
@@ -127,6 +135,18 @@ class NodeFolder {
     out.level.children.reserve(size_t(plainWords - plainNodes));
     out.stabilizer.reserve(size_t(plainNodes));
     grow();  // never empty: prefetch() needs a slot to point at
+  }
+  // On one thread, before the threads fold a batch of `count` classes: room
+  // in the table for every one of them (it never fills while they fold).
+  void beginBatch(const NodeClass* batch, size_t count) {
+    const uint64_t nodes = out_.level.nodeCount();
+    if (nodes + count >= kEmpty)
+      throw Error(ErrorKind::Usage, "a compact DAG level exceeds 2^32 nodes");
+    while (4 * (nodes + count) > 3 * table_.size()) grow();
+    batch_ = batch;
+    base_ = uint32_t(nodes);
+    slotOf_.assign(count, 0);
+    newId_.assign(count, kEmpty);
   }
   // Asks for the slot a key of this hash probes first: the table is read at
   // random, so the fold waits on memory unless the slot is on its way.
@@ -144,71 +164,111 @@ class NodeFolder {
   void prefetchChildren(uint64_t hash) const {
     prefetchLine(out_.level.children.data() + out_.level.firstChild[matchOf(hash)]);
   }
-  // The node's index among the distinct nodes folded so far; `hash`: hashOf(key).
-  uint32_t add(const SymNodeKey& key, uint64_t hash, uint64_t stabilizer) {
-    SymLevel& level = out_.level;
-    if (4 * (level.nodeCount() + 1) > 3 * table_.size()) grow();  // at most 3/4 full
+  // Batch entry r's class (`hash`: hashOf of its key), on any of the
+  // threads at once: its index among the classes folded before the batch,
+  // or, when it is new, base + the batch entry whose slot it is (settle()
+  // numbers it).
+  uint32_t find(uint32_t r, uint64_t hash) {
+    const SymNodeKey& key = batch_[r].representative;
     const uint32_t tag = uint32_t(hash);
-    for (size_t at = tag & (table_.size() - 1);; at = (at + 1) & (table_.size() - 1)) {
-      const Slot slot = table_[at];
-      if (slot.id == kEmpty) {
-        if (level.nodeCount() >= UINT32_MAX)
-          throw Error(ErrorKind::Usage, "a compact DAG level exceeds 2^32 nodes");
-        table_[at] = {tag, uint32_t(level.nodeCount())};
-        level.masks.push_back(uint8_t(key[0]));
-        for (int i = 0, n = childCount(uint8_t(key[0])); i < n; ++i)
-          level.children.push_back({uint32_t(key[1 + i] >> 8), uint8_t(key[1 + i] & 0xff)});
-        level.firstChild.push_back(level.children.size());
-        out_.stabilizer.push_back(stabilizer);
-        return table_[at].id;
+    const uint64_t mine = packSlot(tag, base_ + r);
+    const size_t mask = table_.size() - 1;
+    for (size_t at = tag & mask;; at = (at + 1) & mask) {
+      std::atomic_ref<uint64_t> slot(table_[at]);
+      uint64_t seen = slot.load(std::memory_order_acquire);
+      if (seen == kEmptySlot) {
+        if (slot.compare_exchange_strong(seen, mine, std::memory_order_acq_rel)) {
+          slotOf_[r] = at;
+          return base_ + r;
+        }
+        // Another thread took it first: `seen` is its slot, compared below.
       }
       // The tag first: most slots probed hold another node.
-      if (slot.tag == tag && holds(slot.id, key)) return slot.id;
+      if (uint32_t(seen) == tag && holds(uint32_t(seen >> 32), key)) return uint32_t(seen >> 32);
     }
   }
-  uint64_t bytes() const { return out_.bytes() + table_.size() * sizeof(Slot); }
+  // On one thread, entries in batch order once the threads are done: the
+  // class index of entry i, which find() gave `found`.
+  uint32_t settle(uint32_t i, uint32_t found) {
+    if (found < base_) return found;
+    const uint32_t r = found - base_;
+    if (newId_[r] == kEmpty) {  // entry i is the class's first appearance
+      SymLevel& level = out_.level;
+      const NodeClass& cls = batch_[i];
+      const uint8_t mask = uint8_t(cls.representative[0]);
+      newId_[r] = uint32_t(level.nodeCount());
+      level.masks.push_back(mask);
+      for (int k = 0, n = childCount(mask); k < n; ++k) {
+        const uint64_t child = cls.representative[size_t(1 + k)];
+        level.children.push_back({uint32_t(child >> 8), uint8_t(child & 0xff)});
+      }
+      level.firstChild.push_back(level.children.size());
+      out_.stabilizer.push_back(cls.stabilizer);
+      table_[slotOf_[r]] = packSlot(uint32_t(table_[slotOf_[r]]), newId_[r]);
+    }
+    return newId_[r];
+  }
+  // Asks for the slot settle() would renumber for what find() gave `found`.
+  void prefetchSettle(uint32_t found) const {
+    prefetchLine(table_.data() + slotOf_[found >= base_ ? found - base_ : 0]);
+  }
+  uint64_t bytes() const { return out_.bytes() + table_.size() * sizeof(uint64_t); }
   // Once the level is folded the table is not needed; the sort that follows has its memory.
   void release() { freeVector(table_); }
 
  private:
   static constexpr uint32_t kEmpty = UINT32_MAX;
+  // A slot: the low 32 bits of the key's hash (its tag: where it goes, at
+  // any table size), then the node's index.
+  static constexpr uint64_t packSlot(uint32_t tag, uint32_t id) { return uint64_t(id) << 32 | tag; }
+  static constexpr uint64_t kEmptySlot = uint64_t{kEmpty} << 32;  // tag 0, no node
   static constexpr size_t kMatchProbes = 8;
-  struct Slot {
-    uint32_t tag = 0;  // the low bits of the key's hash: where it goes, at any table size
-    uint32_t id = kEmpty;
-  };
   // The node that the probe of this hash would compare with first (the first
   // slot whose tag matches, up to an empty one, in a few slots); else 0.
   uint32_t matchOf(uint64_t hash) const {
     const size_t mask = table_.size() - 1;
     for (size_t at = uint32_t(hash) & mask, k = 0; k < kMatchProbes; ++k, at = (at + 1) & mask) {
-      const Slot slot = table_[at];
-      if (slot.id == kEmpty) break;
-      if (slot.tag == uint32_t(hash)) return slot.id;
+      const uint64_t slot =
+          std::atomic_ref<const uint64_t>(table_[at]).load(std::memory_order_relaxed);
+      if (slot == kEmptySlot) break;
+      if (uint32_t(slot) == uint32_t(hash))
+        return uint32_t(slot >> 32) < base_ ? uint32_t(slot >> 32) : 0;
     }
     return 0;
   }
-  // Whether folded node `id` is `key`, compared where it lies (no key built).
+  // Whether node `id` (folded before the batch, or a batch entry's) is `key`,
+  // compared where it lies (no key built).
   bool holds(uint32_t id, const SymNodeKey& key) const {
+    const int n = childCount(uint8_t(key[0]));
+    if (id >= base_) {
+      const SymNodeKey& other = batch_[id - base_].representative;
+      return std::equal(key.begin(), key.begin() + 1 + n, other.begin());
+    }
     const SymLevel& level = out_.level;
     if (level.masks[id] != key[0]) return false;
     const SymChild* kids = level.children.data() + level.firstChild[id];
-    for (int k = 0, n = childCount(uint8_t(key[0])); k < n; ++k)
+    for (int k = 0; k < n; ++k)
       if ((uint64_t(kids[k].node) << 8 | kids[k].transform) != key[size_t(1 + k)]) return false;
     return true;
   }
   void grow() {
-    std::vector<Slot> old = std::move(table_);
-    table_.assign(std::max<size_t>(1024, 2 * old.size()), Slot{});
-    for (const Slot& slot : old) {
-      if (slot.id == kEmpty) continue;
-      size_t at = slot.tag & (table_.size() - 1);
-      while (table_[at].id != kEmpty) at = (at + 1) & (table_.size() - 1);
+    std::vector<uint64_t> old = std::move(table_);
+    table_.assign(std::max<size_t>(1024, 2 * old.size()), kEmptySlot);
+    for (const uint64_t slot : old) {
+      if (slot == kEmptySlot) continue;
+      size_t at = uint32_t(slot) & (table_.size() - 1);
+      while (table_[at] != kEmptySlot) at = (at + 1) & (table_.size() - 1);
       table_[at] = slot;
     }
   }
   FoldedLevel& out_;
-  std::vector<Slot> table_;
+  std::vector<uint64_t> table_;
+  // The batch being folded: its classes, the index its first new class
+  // takes, the slot each new entry took and the index settle() gave it.
+  const NodeClass* batch_ = nullptr;
+  uint32_t base_ = 0;
+  std::vector<size_t> slotOf_;
+  std::vector<uint32_t> newId_;
 };
 
 // A compact level's file, written front to back.
@@ -235,9 +295,8 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
   std::vector<uint64_t> masks(count), least(count), stabilizer(count);
   for (size_t i = 0; i < count; ++i) std::memcpy(&masks[i], reader.next(8), 8);
   map.transform.resize(count);
-  const size_t share = (count + size_t(threads) - 1) / size_t(threads);
-  onThreads(threads, [&](int t) {
-    for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
+  onParts(threads, count, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
       const LeafClass c = classOfLeaf(group, masks[i]);
       least[i] = c.representative;
       map.transform[i] = uint8_t(c.transform | (c.stabilizer != 1 ? kSymmetric : 0));
@@ -246,16 +305,17 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
   });
   freeVector(masks);
   std::vector<uint64_t> distinct = least;
-  std::sort(distinct.begin(), distinct.end());
+  parallelSort(distinct.begin(), distinct.end(), std::less<uint64_t>(), threads);
   distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
   peak = std::max(peak, (3 * count + distinct.size()) * 8 + count);
   map.node.resize(count);
   map.stabilizer.resize(distinct.size());
-  for (size_t i = 0; i < count; ++i) {
-    map.node[i] =
-        uint32_t(std::lower_bound(distinct.begin(), distinct.end(), least[i]) - distinct.begin());
-    map.stabilizer[map.node[i]] = stabilizer[i];
-  }
+  onParts(threads, count, [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i)
+      map.node[i] =
+          uint32_t(std::lower_bound(distinct.begin(), distinct.end(), least[i]) - distinct.begin());
+  });
+  for (size_t i = 0; i < count; ++i) map.stabilizer[map.node[i]] = stabilizer[i];
   return distinct;
 }
 
@@ -291,6 +351,7 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   std::vector<PlainNode> batch(kBatchNodes);
   std::vector<NodeClass> classes;
   std::vector<uint64_t> hashes;  // of the classes' keys, computed on the threads
+  std::vector<uint32_t> found;   // NodeFolder::find's, on the threads
   std::vector<CosetLeast> cosets(static_cast<size_t>(threads));  // one per thread
   for (uint64_t word = 0; !reader.done();) {
     size_t count = 0;
@@ -305,60 +366,69 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
       map.starts.add(word);
       word += 1 + uint64_t(n);
     }
-    // The references to ordinals: the blocks of the starts below are read at
-    // random, so a node kStartsAhead on asks for its blocks first.
-    for (size_t i = 0; i < count; ++i) {
-      if (!childrenAreLeaves) {
-        const PlainNode& ahead = batch[std::min(i + kStartsAhead, count - 1)];
-        for (int c = 0, n = childCount(ahead.mask); c < n; ++c)
-          below.starts.prefetch(ahead.kids[c].node);
-      }
-      PlainNode& node = batch[i];
-      for (int c = 0, n = childCount(node.mask); c < n; ++c) {
-        const uint32_t ref = node.kids[c].node;
-        const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
-        if (ordinal >= below.node.size())
-          throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
-        node.kids[c].node = ordinal;  // its class below, once the batch is read
-      }
-    }
-    // The map below is read at random: the children of a node kMapAhead
-    // nodes on are asked for while this one's are looked up.
-    for (size_t i = 0; i < count; ++i) {
-      if (i + kMapAhead < count) {
-        const PlainNode& ahead = batch[i + kMapAhead];
-        for (int c = 0, n = childCount(ahead.mask); c < n; ++c) {
-          prefetchLine(&below.node[ahead.kids[c].node]);
-          prefetchLine(&below.transform[ahead.kids[c].node]);
-        }
-      }
-      PlainNode& node = batch[i];
-      for (int c = 0, n = childCount(node.mask); c < n; ++c) {
-        const uint32_t ordinal = node.kids[c].node;
-        const uint8_t transform = below.transform[ordinal];
-        node.kids[c] = {below.node[ordinal], uint8_t(transform & ~kSymmetric)};
-        // Most classes are their own image under no transform but the identity.
-        node.stabilizers[c] = transform & kSymmetric ? below.stabilizer[node.kids[c].node] : 1;
-      }
-    }
-    // The classes are independent of each other; the folding is in order.
+    // On the threads, each its part of the batch: the references to
+    // ordinals, the classes below, the node's class and its fold.
     classes.resize(count);
     hashes.resize(count);
-    const size_t share = (count + size_t(threads) - 1) / size_t(threads);
+    found.resize(count);
+    folder.beginBatch(classes.data(), count);
     onThreads(threads, [&](int t) {
-      for (size_t i = size_t(t) * share; i < std::min(count, size_t(t + 1) * share); ++i) {
+      const auto [begin, end] = partOf(count, threads, t);
+      if (begin == end) return;
+      // The blocks of the starts below are read at random, so a node
+      // kStartsAhead on asks for its blocks first.
+      for (size_t i = begin; i < end; ++i) {
+        if (!childrenAreLeaves) {
+          const PlainNode& ahead = batch[std::min(i + kStartsAhead, end - 1)];
+          for (int c = 0, n = childCount(ahead.mask); c < n; ++c)
+            below.starts.prefetch(ahead.kids[c].node);
+        }
+        PlainNode& node = batch[i];
+        for (int c = 0, n = childCount(node.mask); c < n; ++c) {
+          const uint32_t ref = node.kids[c].node;
+          const uint32_t ordinal = childrenAreLeaves ? ref : below.starts.ordinal(ref);
+          if (ordinal >= below.node.size())
+            throw Error(ErrorKind::Internal, "compact stage: a reference beyond the merged level");
+          node.kids[c].node = ordinal;  // its class below, once the part is read
+        }
+      }
+      // The map below is read at random: the children of a node kMapAhead
+      // nodes on are asked for while this one's are looked up.
+      for (size_t i = begin; i < end; ++i) {
+        if (i + kMapAhead < end) {
+          const PlainNode& ahead = batch[i + kMapAhead];
+          for (int c = 0, n = childCount(ahead.mask); c < n; ++c) {
+            prefetchLine(&below.node[ahead.kids[c].node]);
+            prefetchLine(&below.transform[ahead.kids[c].node]);
+          }
+        }
+        PlainNode& node = batch[i];
+        for (int c = 0, n = childCount(node.mask); c < n; ++c) {
+          const uint32_t ordinal = node.kids[c].node;
+          const uint8_t transform = below.transform[ordinal];
+          node.kids[c] = {below.node[ordinal], uint8_t(transform & ~kSymmetric)};
+          // Most classes are their own image under no transform but the identity.
+          node.stabilizers[c] = transform & kSymmetric ? below.stabilizer[node.kids[c].node] : 1;
+        }
+      }
+      for (size_t i = begin; i < end; ++i) {
         classes[i] = classOfNode(group, batch[i].mask, batch[i].kids, batch[i].stabilizers,
                                  &cosets[size_t(t)]);
         hashes[i] = hashOf(classes[i].representative);
       }
+      for (size_t i = begin; i < end; ++i) {
+        // Three steps, each read kFoldAhead keys after the one before asked for it.
+        folder.prefetch(hashes[std::min(i + 3 * kFoldAhead, end - 1)]);
+        folder.prefetchMatch(hashes[std::min(i + 2 * kFoldAhead, end - 1)]);
+        folder.prefetchChildren(hashes[std::min(i + kFoldAhead, end - 1)]);
+        found[i] = folder.find(uint32_t(i), hashes[i]);
+      }
     });
+    // In order: the new classes numbered as they first appear.
     for (size_t i = 0; i < count; ++i) {
-      // Three steps, each read kFoldAhead keys after the one before asked for it.
-      folder.prefetch(hashes[std::min(i + 3 * kFoldAhead, count - 1)]);
-      folder.prefetchMatch(hashes[std::min(i + 2 * kFoldAhead, count - 1)]);
-      folder.prefetchChildren(hashes[std::min(i + kFoldAhead, count - 1)]);
+      folder.prefetchSettle(found[std::min(i + kFoldAhead, count - 1)]);
       const NodeClass& cls = classes[i];
-      id.push_back(folder.add(cls.representative, hashes[i], cls.stabilizer));
+      id.push_back(folder.settle(uint32_t(i), found[i]));
       map.transform.push_back(uint8_t(cls.transform | (cls.stabilizer != 1 ? kSymmetric : 0)));
     }
   }
@@ -380,42 +450,52 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   constexpr int kPrefixBits = 96;
   const int childBits = int(std::bit_width(uint64_t(below.stabilizer.size()))) + 8;
   std::vector<Prefixed> sorted(level.nodeCount());
-  for (uint32_t i = 0; i < sorted.size(); ++i) {
-    unsigned __int128 prefix = level.masks[i];
-    int room = kPrefixBits - 8;
-    for (uint64_t c = level.firstChild[i]; room > 0 && c < level.firstChild[i + 1]; ++c) {
-      const uint64_t child = uint64_t(level.children[c].node) << 8 | level.children[c].transform;
-      const int take = std::min(room, childBits);
-      prefix = prefix << take | child >> (childBits - take);  // a cut child: its high bits
-      room -= take;
+  onParts(threads, sorted.size(), [&](size_t begin, size_t end) {
+    for (uint32_t i = uint32_t(begin); i < end; ++i) {
+      unsigned __int128 prefix = level.masks[i];
+      int room = kPrefixBits - 8;
+      for (uint64_t c = level.firstChild[i]; room > 0 && c < level.firstChild[i + 1]; ++c) {
+        const uint64_t child = uint64_t(level.children[c].node) << 8 | level.children[c].transform;
+        const int take = std::min(room, childBits);
+        prefix = prefix << take | child >> (childBits - take);  // a cut child: its high bits
+        room -= take;
+      }
+      prefix <<= room;  // no more children: zeros (equal masks, equal child counts)
+      sorted[i] = {uint64_t(prefix >> 32), uint32_t(prefix), i};
     }
-    prefix <<= room;  // no more children: zeros (equal masks, equal child counts)
-    sorted[i] = {uint64_t(prefix >> 32), uint32_t(prefix), i};
-  }
+  });
   auto childLess = [](const SymChild& x, const SymChild& y) {
     return x.node != y.node ? x.node < y.node : x.transform < y.transform;
   };
-  std::sort(sorted.begin(), sorted.end(), [&](const Prefixed& a, const Prefixed& b) {
-    if (a.prefix != b.prefix) return a.prefix < b.prefix;
-    if (a.more != b.more) return a.more < b.more;
-    return std::lexicographical_compare(&level.children[level.firstChild[a.id]],
-                                        &level.children[level.firstChild[a.id + 1]],
-                                        &level.children[level.firstChild[b.id]],
-                                        &level.children[level.firstChild[b.id + 1]], childLess);
-  });
+  // The keys are distinct, so the order is one whatever the thread count.
+  parallelSort(
+      sorted.begin(), sorted.end(),
+      [&](const Prefixed& a, const Prefixed& b) {
+        if (a.prefix != b.prefix) return a.prefix < b.prefix;
+        if (a.more != b.more) return a.more < b.more;
+        return std::lexicographical_compare(&level.children[level.firstChild[a.id]],
+                                            &level.children[level.firstChild[a.id + 1]],
+                                            &level.children[level.firstChild[b.id]],
+                                            &level.children[level.firstChild[b.id + 1]], childLess);
+      },
+      threads);
   peak = std::max(peak, below.bytes() + out.bytes() + sorted.size() * sizeof(Prefixed) +
                             id.size() * 5 + map.starts.bytes());
   out.byRank.resize(sorted.size());
   for (size_t k = 0; k < sorted.size(); ++k) out.byRank[k] = sorted[k].id;
-  freeVector(sorted);
+  freeVector(sorted);  // before the ranks and stabilizers, as large (levelBound)
   std::vector<uint32_t> rank(level.nodeCount());
   map.stabilizer.resize(level.nodeCount());
-  for (uint32_t k = 0; k < out.byRank.size(); ++k) {
-    rank[out.byRank[k]] = k;
-    map.stabilizer[k] = out.stabilizer[out.byRank[k]];
-  }
+  onParts(threads, out.byRank.size(), [&](size_t begin, size_t end) {
+    for (size_t k = begin; k < end; ++k) {
+      rank[out.byRank[k]] = uint32_t(k);
+      map.stabilizer[k] = out.stabilizer[out.byRank[k]];
+    }
+  });
   freeVector(out.stabilizer);
-  for (uint32_t& i : id) i = rank[i];
+  onParts(threads, id.size(), [&](size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) id[i] = rank[id[i]];
+  });
   map.node = std::move(id);
   below = std::move(map);
   return out;
@@ -427,16 +507,20 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
 std::vector<uint64_t> writeInterior(const FoldedLevel& folded, const FoldedLevel& above,
                                     SymmetryGroup group, uint8_t rootTransform,
                                     const std::vector<uint64_t>& referenceOf,
-                                    CompactLevelFile& file) {
+                                    CompactLevelFile& file, int threads) {
   // The level above names this level's nodes by canonical index.
   std::vector<uint32_t> order =
       compactStoredOrder(folded.level.nodeCount(), above.level, compact::kLayout, above.byRank);
-  for (uint32_t& i : order) i = folded.byRank[i];
-  const std::vector<uint64_t> offsetOf =
-      encodeCompactLevel(folded.level, group, rootTransform, order, referenceOf,
-                         [&](std::span<const uint8_t> piece) { file.write(piece); });
+  onParts(threads, order.size(), [&](size_t begin, size_t end) {
+    for (size_t k = begin; k < end; ++k) order[k] = folded.byRank[order[k]];
+  });
+  const std::vector<uint64_t> offsetOf = encodeCompactLevel(
+      folded.level, group, rootTransform, order, referenceOf,
+      [&](std::span<const uint8_t> piece) { file.write(piece); }, compact::kLayout, threads);
   std::vector<uint64_t> byRank(offsetOf.size());
-  for (size_t k = 0; k < byRank.size(); ++k) byRank[k] = offsetOf[folded.byRank[k]];
+  onParts(threads, byRank.size(), [&](size_t begin, size_t end) {
+    for (size_t k = begin; k < end; ++k) byRank[k] = offsetOf[folded.byRank[k]];
+  });
   return byRank;
 }
 
@@ -1314,7 +1398,7 @@ int compactInMemory(const std::vector<LevelSource>& plain, const CompactStageOpt
       out.levels[size_t(below)] = file.commit(leaves.size());
       freeVector(leaves);
     } else {
-      referenceOf = writeInterior(pending, folded, options.group, 0, referenceOf, file);
+      referenceOf = writeInterior(pending, folded, options.group, 0, referenceOf, file, threads);
       out.levels[size_t(below)] = file.commit(pending.level.nodeCount());
     }
     pending = std::move(folded);

@@ -36,6 +36,19 @@ std::vector<char> bytesOf(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), {}};
 }
 
+// A plain DAG's levels as the merge hands them to the stage, root first.
+std::vector<LevelSource> plainLevelsOf(const DagView& dag) {
+  std::vector<LevelSource> plain;
+  for (const auto& level : dag.interior)
+    plain.push_back({{reinterpret_cast<const uint8_t*>(level.data()), level.size_bytes()},
+                     {},
+                     interiorNodeCount(level)});
+  plain.push_back({{reinterpret_cast<const uint8_t*>(dag.leaves.data()), dag.leaves.size_bytes()},
+                   {},
+                   dag.leaves.size()});
+  return plain;
+}
+
 // Bit k set when some interior level has layout k (docs/format.md, section 14).
 template <class Levels>
 int layoutsOf(const Levels& levels) {
@@ -161,6 +174,51 @@ TEST_F(CompactBuild, SmallMemoryBudgetGivesTheSameBytes) {
 // Depths 3 and 4: the root directly above the leaves, and one level between.
 // And spilling from each level on, the levels below it reduced in memory
 // and handed over: the same bytes, each level reduced once.
+// The stage runs its fold, sort and encoder on the build's threads: its
+// bytes are the same on every thread count, in memory and spilling, the
+// stage alone and the whole build (--threads 1 and 3).
+TEST_F(CompactBuild, SameBytesOnEveryThreadCount) {
+  BuildOptions o;
+  o.inputs = {std::string(SVODAG_SOURCE_DIR) + "/data/bunny.ply"};
+  o.depth = 10;  // levels of many batches, runs and sorted parts at 3 threads
+  o.output = scratch("threads-plain.svdag");
+  buildInMemory(o);
+  const SvdagFile file = SvdagFile::open(o.output);
+  const DagView& dag = file.contents().dag;
+  const std::vector<LevelSource> plain = plainLevelsOf(dag);
+  const CompactLevels expected = encodeCompact(symmetricDagOf(dag, SymmetryGroup::Full));
+  for (const bool spill : {false, true})
+    for (int threads : {1, 2, 3, 5}) {
+      CompactStageOptions options;
+      options.threads = threads;
+      options.spill = spill;
+      if (spill) options.memoryLimit = uint64_t{16} << 20;  // the sorts' share of it
+      const std::string name = std::to_string(threads) + (spill ? "-spill" : "");
+      options.levelPath = [&](int g) {
+        return scratch("threads-" + name + "-" + std::to_string(g));
+      };
+      options.spillPath = [&](const std::string& n) { return scratch("threads-" + name + n); };
+      const CompactedDag compacted = compactMergedLevels(dag.depth, plain, options);
+      ASSERT_EQ(compacted.levels.size(), expected.levels.size());
+      for (size_t l = 0; l < expected.levels.size(); ++l) {
+        const auto bytes = bytesOf(compacted.levels[l].file);
+        EXPECT_EQ(std::vector<uint8_t>(bytes.begin(), bytes.end()), expected.levels[l])
+            << "level " << l << ", " << threads << " threads" << (spill ? ", spilling" : "");
+      }
+    }
+  std::vector<std::vector<char>> built;
+  for (int threads : {1, 3}) {
+    BuildOptions t = o;
+    t.symmetry = 48;
+    t.threads = threads;
+    t.output = scratch("threads-" + std::to_string(threads) + ".svdag");
+    build(t);
+    built.push_back(bytesOf(t.output));
+  }
+  ASSERT_FALSE(built[0].empty());
+  EXPECT_EQ(built[1], built[0]) << "--threads 3 against --threads 1";
+}
+
 TEST_F(CompactBuild, StageGivesTheInMemoryEncodingInMemoryAndSpilling) {
   for (int depth : {3, 4, 10}) expectStageBytes(depth);
 }
@@ -173,14 +231,7 @@ void CompactBuild::expectStageBytes(int depth) {
   buildInMemory(o);
   const SvdagFile file = SvdagFile::open(o.output);
   const DagView& dag = file.contents().dag;
-  std::vector<LevelSource> plain;
-  for (const auto& level : dag.interior)
-    plain.push_back({{reinterpret_cast<const uint8_t*>(level.data()), level.size_bytes()},
-                     {},
-                     interiorNodeCount(level)});
-  plain.push_back({{reinterpret_cast<const uint8_t*>(dag.leaves.data()), dag.leaves.size_bytes()},
-                   {},
-                   dag.leaves.size()});
+  const std::vector<LevelSource> plain = plainLevelsOf(dag);
   for (SymmetryGroup group : {SymmetryGroup::Reflections, SymmetryGroup::Full}) {
     const CompactLevels expected = encodeCompact(symmetricDagOf(dag, group));
     // The writer's layouts: children that follow (code 3) on the upper levels, three
