@@ -61,6 +61,21 @@ class LevelReader {
     }
     return buffer_.data() + (at - start_);
   }
+  // The bytes from here on that are at hand in one piece (up to kBuffer, at
+  // least a node's where the level has them), valid until the next call;
+  // skip() takes what was used.
+  std::span<const uint8_t> window() {
+    if (fd_ < 0) return {source_.bytes.data() + pos_, size_t(size() - pos_)};
+    // Read again once less than half a buffer is left (a batch's nodes take less).
+    const uint64_t least = std::min<uint64_t>(kBuffer / 2, size() - pos_);
+    if (pos_ < start_ || pos_ + least > start_ + buffer_.size()) {
+      buffer_.resize(size_t(std::min<uint64_t>(kBuffer, size() - pos_)));
+      readExactlyAt(fd_, source_.file, buffer_.data(), buffer_.size(), pos_);
+      start_ = pos_;
+    }
+    return {buffer_.data() + (pos_ - start_), size_t(start_ + buffer_.size() - pos_)};
+  }
+  void skip(uint64_t count) { pos_ += count; }
 
  private:
   static constexpr size_t kBuffer = size_t{1} << 20;
@@ -145,7 +160,7 @@ class NodeFolder {
     while (4 * (nodes + count) > 3 * table_.size()) grow();
     batch_ = batch;
     base_ = uint32_t(nodes);
-    slotOf_.assign(count, 0);
+    slotOf_.resize(count);  // slots of an earlier batch or 0: prefetchSettle may ask for them
     newId_.assign(count, kEmpty);
   }
   // Asks for the slot a key of this hash probes first: the table is read at
@@ -353,19 +368,27 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
   std::vector<uint64_t> hashes;  // of the classes' keys, computed on the threads
   std::vector<uint32_t> found;   // NodeFolder::find's, on the threads
   std::vector<CosetLeast> cosets(static_cast<size_t>(threads));  // one per thread
+  std::vector<uint32_t> at(kBatchNodes);  // where each node of the batch starts in `bytes`
   for (uint64_t word = 0; !reader.done();) {
-    size_t count = 0;
-    while (!reader.done() && count < kBatchNodes) {
-      PlainNode& node = batch[count++];
+    // The batch: whole nodes of the bytes at hand, their headers read here,
+    // their references by the threads.
+    const std::span<const uint8_t> bytes = reader.window();
+    size_t count = 0, used = 0;
+    while (count < kBatchNodes && used + 4 <= bytes.size()) {
       uint32_t header;
-      std::memcpy(&header, reader.next(4), 4);
-      node.mask = uint8_t(childMaskOf(header));
-      const int n = childCount(node.mask);
-      const uint8_t* refs = reader.next(size_t(n) * 4);
-      for (int c = 0; c < n; ++c) std::memcpy(&node.kids[c].node, refs + 4 * c, 4);
+      std::memcpy(&header, bytes.data() + used, 4);
+      const uint8_t mask = uint8_t(childMaskOf(header));
+      const size_t size = 4 + 4 * size_t(childCount(mask));
+      if (used + size > bytes.size()) break;
+      batch[count].mask = mask;
+      at[count++] = uint32_t(used);
       map.starts.add(word);
-      word += 1 + uint64_t(n);
+      word += size / 4;
+      used += size;
     }
+    if (count == 0)
+      throw Error(ErrorKind::Internal, "compact stage: a merged level ends inside a node");
+    reader.skip(used);
     // On the threads, each its part of the batch: the references to
     // ordinals, the classes below, the node's class and its fold.
     classes.resize(count);
@@ -375,6 +398,11 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
     onThreads(threads, [&](int t) {
       const auto [begin, end] = partOf(count, threads, t);
       if (begin == end) return;
+      for (size_t i = begin; i < end; ++i) {
+        const uint8_t* refs = bytes.data() + at[i] + 4;
+        for (int c = 0, n = childCount(batch[i].mask); c < n; ++c)
+          std::memcpy(&batch[i].kids[c].node, refs + 4 * c, 4);
+      }
       // The blocks of the starts below are read at random, so a node
       // kStartsAhead on asks for its blocks first.
       for (size_t i = begin; i < end; ++i) {
