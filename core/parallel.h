@@ -4,6 +4,7 @@
 // stopped, so a failure never leaves a thread running. parallelSort: a sort
 // on those threads.
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
 #include <exception>
 #include <iterator>
@@ -11,6 +12,7 @@
 #include <string>
 #include <system_error>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -70,37 +72,70 @@ void onParts(int threads, size_t count, Work&& work) {
   });
 }
 
+// work(begin, end, t) for the chunks of `chunk` of [0, count), each taken by
+// the next of `threads` threads that is free (t: its index): a thread the
+// machine holds back leaves its chunks to the others, where parts fixed in
+// advance would wait for it.
+template <class Work>
+void onChunks(int threads, size_t count, size_t chunk, Work&& work) {
+  std::atomic<size_t> next{0};
+  onThreads(threads, [&](int t) {
+    for (size_t begin; (begin = next.fetch_add(chunk, std::memory_order_relaxed)) < count;)
+      work(begin, std::min(count, begin + chunk), t);
+  });
+}
+
 // Fewer elements than this are sorted on one thread: a thread costs more.
 constexpr size_t kParallelSortLeast = 4096;
 
-// std::sort of [first, last) by `less` on up to `threads` threads: the range
-// is split at a splitter from an even sample (std::partition, one pass),
-// and each side sorted on its own threads. Where `less` orders every pair
-// (no two elements equivalent) the result is std::sort's, whatever the
-// thread count; equivalent elements end in some order, as with std::sort.
+namespace detail {
+
+// [first, last) cut at splitters from an even sample into `parts` parts
+// (std::partition, each cut's two sides cut again at once), `out[0..parts)`.
 template <class It, class Less>
-void parallelSort(It first, It last, Less less, int threads) {
+void cutAtSplitters(It first, It last, Less& less, int parts, std::pair<It, It>* out) {
   const size_t count = size_t(last - first);
-  if (threads <= 1 || count < kParallelSortLeast) {
-    std::sort(first, last, less);
+  if (parts <= 1 || count < kParallelSortLeast) {
+    out[0] = {first, last};
+    for (int p = 1; p < parts; ++p) out[p] = {last, last};
     return;
   }
-  const int left = threads / 2;  // threads for the part below the splitter
+  const int left = parts / 2;  // parts below the splitter
   using Value = typename std::iterator_traits<It>::value_type;
   std::vector<Value> sample;
-  const size_t samples = std::min(count, size_t(64) * size_t(threads));
+  const size_t samples = std::min(count, size_t(64) * size_t(parts));
   sample.reserve(samples);
   for (size_t k = 0; k < samples; ++k) sample.push_back(first[ptrdiff_t(k * count / samples)]);
-  const size_t at = samples * size_t(left) / size_t(threads);
+  const size_t at = samples * size_t(left) / size_t(parts);
   std::nth_element(sample.begin(), sample.begin() + ptrdiff_t(at), sample.end(), less);
   const Value splitter = sample[at];
   const It middle = std::partition(first, last, [&](const Value& v) { return less(v, splitter); });
   onThreads(2, [&](int side) {
     if (side == 0)
-      parallelSort(first, middle, less, left);
+      cutAtSplitters(first, middle, less, left, out);
     else
-      parallelSort(middle, last, less, threads - left);
+      cutAtSplitters(middle, last, less, parts - left, out + left);
   });
+}
+
+}  // namespace detail
+
+// std::sort of [first, last) by `less` on up to `threads` threads: the range
+// is cut at splitters into twice as many parts as threads
+// (detail::cutAtSplitters), and each part sorted by the next free thread.
+// Where `less` orders every pair (no two elements equivalent) the result is
+// std::sort's, whatever the thread count; equivalent elements end in some
+// order, as with std::sort.
+template <class It, class Less>
+void parallelSort(It first, It last, Less less, int threads) {
+  if (threads <= 1 || size_t(last - first) < kParallelSortLeast) {
+    std::sort(first, last, less);
+    return;
+  }
+  std::vector<std::pair<It, It>> parts(size_t(2 * threads));
+  detail::cutAtSplitters(first, last, less, int(parts.size()), parts.data());
+  onChunks(threads, parts.size(), 1,
+           [&](size_t p, size_t, int) { std::sort(parts[p].first, parts[p].second, less); });
 }
 
 }  // namespace svodag

@@ -325,27 +325,28 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
 
   const std::vector<uint8_t> prefix = compactLevelPrefix(coding, group, rootTransform);
   write(prefix);
-  // Nodes in runs of kRunNodes, a run per thread at a time, each written in
-  // place into its thread's buffer, its places first relative to the run's
-  // start; the buffers handed to `write` in order, and each run's places
-  // moved by the run's position while the threads write the next runs.
-  constexpr size_t kRunNodes = 8192;
+  // Nodes in runs of kRunNodes, a window of kWindowRuns a thread at a time,
+  // each run written in place into its own buffer by the next free thread,
+  // its places first relative to the run's start; the buffers handed to
+  // `write` in order, and each run's places moved by the run's position
+  // while the threads write the next window.
+  constexpr size_t kRunNodes = 4096, kWindowRuns = 4;
   struct Run {
     size_t begin = 0, end = 0;  // in `order`
     uint64_t position = 0;      // of its first byte in the level, past the prefix
     std::vector<uint8_t> bytes;
   };
-  std::vector<Run> runs(parts);
+  std::vector<Run> runs(kWindowRuns * parts);
   std::vector<uint64_t> offsetOf(level.nodeCount());
   auto movePlaces = [&](const Run& run) {
     for (size_t k = run.begin; k < run.end; ++k) offsetOf[order[k]] += run.position;
   };
   uint64_t written = 0;  // bytes handed to `write`, past the prefix
-  for (size_t from = 0; from < order.size(); from += kRunNodes * size_t(threads)) {
-    onThreads(threads, [&](int t) {
-      Run& run = runs[size_t(t)];
+  for (size_t from = 0; from < order.size(); from += kRunNodes * runs.size()) {
+    onChunks(threads, runs.size(), 1, [&](size_t r, size_t, int) {
+      Run& run = runs[r];
       movePlaces(run);  // the run before, whose position is known now
-      run.begin = std::min(order.size(), from + size_t(t) * kRunNodes);
+      run.begin = std::min(order.size(), from + r * kRunNodes);
       run.end = std::min(order.size(), run.begin + kRunNodes);
       size_t used = 0;
       for (size_t k = run.begin; k < run.end; ++k) {
@@ -382,7 +383,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       written += size;
     }
   }
-  onThreads(threads, [&](int t) { movePlaces(runs[size_t(t)]); });
+  onChunks(threads, runs.size(), 1, [&](size_t r, size_t, int) { movePlaces(runs[r]); });
   return offsetOf;
 }
 

@@ -334,8 +334,9 @@ std::vector<uint64_t> reduceLeaves(const LevelSource& plain, SymmetryGroup group
   return distinct;
 }
 
-// Plain nodes read and classified at a time, on the threads.
+// Plain nodes read and classified at a time, on the threads, a chunk each.
 constexpr size_t kBatchNodes = 16384;
+constexpr size_t kChunkNodes = 2048;
 // How many keys apart the fold's three prefetch steps are: about a miss's
 // latency of folding work.
 constexpr size_t kFoldAhead = 16;
@@ -389,15 +390,13 @@ FoldedLevel reduceInterior(const LevelSource& plain, SymmetryGroup group, bool c
     if (count == 0)
       throw Error(ErrorKind::Internal, "compact stage: a merged level ends inside a node");
     reader.skip(used);
-    // On the threads, each its part of the batch: the references to
+    // On the threads, a chunk of the batch at a time: the references to
     // ordinals, the classes below, the node's class and its fold.
     classes.resize(count);
     hashes.resize(count);
     found.resize(count);
     folder.beginBatch(classes.data(), count);
-    onThreads(threads, [&](int t) {
-      const auto [begin, end] = partOf(count, threads, t);
-      if (begin == end) return;
+    onChunks(threads, count, kChunkNodes, [&](size_t begin, size_t end, int t) {
       for (size_t i = begin; i < end; ++i) {
         const uint8_t* refs = bytes.data() + at[i] + 4;
         for (int c = 0, n = childCount(batch[i].mask); c < n; ++c)

@@ -28,7 +28,7 @@ struct CompactStageOptions {
   SymmetryGroup group = SymmetryGroup::Full;
   std::function<std::string(int)> levelPath;  // the file for compact level g
   std::function<void(int)> onLevel;           // after each level is reduced (crash points)
-  int threads = 1;                            // for the classes of a level's nodes
+  int threads = 1;  // for each level's classes, fold, sort and encoding (in memory)
   // What the stage's vectors may hold (MemoryPlan::compactLevels). When the
   // in-memory reduction could take more, the stage spills: the same steps as
   // external sorts, their runs in unlinked files named by `spillPath`.
