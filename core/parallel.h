@@ -63,11 +63,21 @@ inline PartRange partOf(size_t count, int parts, int part) {
   return {std::min(count, size_t(part) * share), std::min(count, size_t(part + 1) * share)};
 }
 
-// work(begin, end) for each of `threads` parts of [0, count) (partOf), each on its thread.
+// Fewer elements than this a thread are done on fewer threads: starting a
+// thread, and waiting at the end for one the machine holds back, costs more.
+constexpr size_t kPartLeast = 16384;
+
+// work(begin, end) for each of up to `threads` parts of [0, count)
+// (partOf), each on its thread, none smaller than kPartLeast but the one.
 template <class Work>
 void onParts(int threads, size_t count, Work&& work) {
-  onThreads(threads, [&](int t) {
-    const PartRange part = partOf(count, threads, t);
+  const int parts = int(std::clamp<size_t>(count / kPartLeast, 1, size_t(std::max(1, threads))));
+  if (parts == 1) {
+    if (count > 0) work(size_t{0}, count);
+    return;
+  }
+  onThreads(parts, [&](int t) {
+    const PartRange part = partOf(count, parts, t);
     if (part.begin < part.end) work(part.begin, part.end);
   });
 }
@@ -78,6 +88,8 @@ void onParts(int threads, size_t count, Work&& work) {
 // advance would wait for it.
 template <class Work>
 void onChunks(int threads, size_t count, size_t chunk, Work&& work) {
+  // No more threads than chunks; one chunk is done here.
+  threads = int(std::clamp<size_t>((count + chunk - 1) / chunk, 1, size_t(std::max(1, threads))));
   std::atomic<size_t> next{0};
   onThreads(threads, [&](int t) {
     for (size_t begin; (begin = next.fetch_add(chunk, std::memory_order_relaxed)) < count;)

@@ -294,14 +294,16 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   // (clamped, not branched on: GCC drops a prefetch under a condition).
   constexpr size_t kAhead = 32;
   // references needing 1..64 bits; of them not following; each thread's, then summed
-  const size_t parts = static_cast<size_t>(threads);
-  std::vector<std::array<uint64_t, 65>> all(parts), stored(parts);
   const uint64_t nodeCount = level.nodeCount();
-  onThreads(threads, [&](int t) {
+  // A thread a part of kPartLeast nodes or more (core/parallel.h).
+  const int parts = int(std::clamp<uint64_t>(nodeCount / kPartLeast, 1, uint64_t(threads)));
+  std::vector<std::array<uint64_t, 65>> all(static_cast<size_t>(parts)),
+      stored(static_cast<size_t>(parts));
+  onThreads(parts, [&](int t) {
     std::array<uint64_t, 65>& allOf = all[size_t(t)];
     std::array<uint64_t, 65>& storedOf = stored[size_t(t)];
     allOf = {}, storedOf = {};
-    const auto [begin, end] = partOf(nodeCount, threads, t);
+    const auto [begin, end] = partOf(nodeCount, parts, t);
     const uint64_t lastChild = end == begin ? 0 : level.firstChild[end] - 1;
     for (uint64_t i = begin; i < end; ++i) {
       const uint64_t first = level.firstChild[i], n = level.firstChild[i + 1] - first;
@@ -318,7 +320,7 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       }
     }
   });
-  for (int t = 1; t < threads; ++t)
+  for (int t = 1; t < parts; ++t)
     for (size_t b = 0; b < 65; ++b)
       all[0][b] += all[size_t(t)][b], stored[0][b] += stored[size_t(t)][b];
   const CompactCoding coding = compactLevelCoding(all[0], stored[0], group, layout);
@@ -330,20 +332,22 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
   // its places first relative to the run's start; the buffers handed to
   // `write` in order, and each run's places moved by the run's position
   // while the threads write the next window.
-  constexpr size_t kRunNodes = 4096, kWindowRuns = 4;
+  constexpr size_t kRunNodes = 4096, kWindowRuns = 8;
   struct Run {
     size_t begin = 0, end = 0;  // in `order`
     uint64_t position = 0;      // of its first byte in the level, past the prefix
     std::vector<uint8_t> bytes;
   };
-  std::vector<Run> runs(kWindowRuns * parts);
+  std::vector<Run> runs(kWindowRuns * size_t(threads));
   std::vector<uint64_t> offsetOf(level.nodeCount());
   auto movePlaces = [&](const Run& run) {
     for (size_t k = run.begin; k < run.end; ++k) offsetOf[order[k]] += run.position;
   };
   uint64_t written = 0;  // bytes handed to `write`, past the prefix
   for (size_t from = 0; from < order.size(); from += kRunNodes * runs.size()) {
-    onChunks(threads, runs.size(), 1, [&](size_t r, size_t, int) {
+    // The window's runs that hold nodes; the others keep the window's before.
+    const size_t filled = std::min(runs.size(), (order.size() - from + kRunNodes - 1) / kRunNodes);
+    onChunks(threads, filled, 1, [&](size_t r, size_t, int) {
       Run& run = runs[r];
       movePlaces(run);  // the run before, whose position is known now
       run.begin = std::min(order.size(), from + r * kRunNodes);
@@ -376,14 +380,16 @@ std::vector<uint64_t> encodeCompactLevel(const SymLevel& level, SymmetryGroup gr
       }
       run.position = used;  // its size, until the runs are placed
     });
-    for (Run& run : runs) {
+    for (size_t r = 0; r < filled; ++r) {
+      Run& run = runs[r];
       const uint64_t size = run.position;
       run.position = written;
       write({run.bytes.data(), size_t(size)});
       written += size;
     }
   }
-  onChunks(threads, runs.size(), 1, [&](size_t r, size_t, int) { movePlaces(runs[r]); });
+  onChunks(order.size() < kPartLeast ? 1 : threads, runs.size(), 1,
+           [&](size_t r, size_t, int) { movePlaces(runs[r]); });
   return offsetOf;
 }
 
