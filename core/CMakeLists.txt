@@ -3,6 +3,7 @@ add_library(svodag_core
   crash_point.cpp
   error.cpp
   interrupter.cpp
+  machine_memory.cpp
   dag.cpp
   octree_index.cpp
   reduce.cpp

@@ -1,11 +1,10 @@
 #include "core/dag.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <bit>
 
 #include "core/error.h"
+#include "core/machine_memory.h"
 
 namespace svodag {
 
@@ -133,14 +132,14 @@ Svo svoOfDag(const DagView& dag) {
 
 void checkDecodableInMemory(const DagView& dag, const std::string& what, double bytesPerBrick) {
   const double bricks = double(countTree(dag).svoNodesPerLevel.back());
-  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
+  const MachineMemory memory = machineMemory();
   const double needed = bricks * bytesPerBrick;
-  if (needed > 0.5 * memory)
+  if (needed > 0.5 * double(memory.bytes))
     throw Error(ErrorKind::Usage, what + ": its " + std::to_string(uint64_t(bricks)) +
                                       " bricks would need " +
                                       std::to_string(uint64_t(needed / (1 << 30))) +
-                                      " GiB to decode, more than half of this machine's " +
-                                      std::to_string(uint64_t(memory / (1 << 30))) + " GiB");
+                                      " GiB to decode, more than half of " + memory.source + ", " +
+                                      std::to_string(memory.bytes >> 30) + " GiB");
 }
 
 std::string findMinimalityFault(const DagView& dag) {

@@ -587,7 +587,8 @@ SymDag symmetricDagOf(const DagView& dag, SymmetryGroup group) {
   return out;
 }
 
-Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
+Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what,
+               const std::string& bound) {
   const Tables& tab = tables();
   const std::vector<std::vector<uint64_t>> stabs = stabilizers(dag);
   const int levels = dag.levelCount();
@@ -613,8 +614,8 @@ Dag plainDagOf(const SymDag& dag, uint64_t maxNodes, const std::string& what) {
     total += next.size();
     if (total > maxNodes)
       throw Error(ErrorKind::Usage, what + ": its plain DAG would hold more than " +
-                                        std::to_string(maxNodes) +
-                                        " nodes, more than this machine's memory allows");
+                                        std::to_string(maxNodes) + " nodes, more than " + bound +
+                                        " allows");
   }
 
   Dag out;

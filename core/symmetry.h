@@ -127,8 +127,9 @@ NodeClass classOfNode(SymmetryGroup group, uint8_t mask, const SymChild* kids,
 // The canonical plain DAG of the same voxels. Assumes a valid SymDag (one
 // that findSymmetricMinimalityFault accepts). A few bytes of reduced DAG can
 // stand for 48 times as many plain nodes: past `maxNodes` plain nodes it
-// throws Error (Usage) naming `what`.
-Dag plainDagOf(const SymDag& dag, uint64_t maxNodes = UINT64_MAX, const std::string& what = "DAG");
+// throws Error (Usage) naming `what` and the `bound` that set maxNodes.
+Dag plainDagOf(const SymDag& dag, uint64_t maxNodes = UINT64_MAX, const std::string& what = "DAG",
+               const std::string& bound = "the memory");
 
 // The first fault of a SymDag that is not canonical under its group, and
 // the node it is at when it is at one (a file's reader names that node's byte).

@@ -1,7 +1,5 @@
 #include "formats/compact.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <array>
 #include <bit>
@@ -10,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/little_endian.h"
+#include "core/machine_memory.h"
 #include "core/node_starts.h"
 #include "core/prefetch.h"
 #include "formats/compact_walk.h"
@@ -701,8 +700,10 @@ bool compactVoxelAt(const std::vector<std::span<const uint8_t>>& levels, int dep
 
 std::shared_ptr<const Dag> expandReducedDag(const SymDag& dag, const std::string& name) {
   // About 48 bytes a plain node while it is expanded (pairs, words, order).
-  const double memory = double(sysconf(_SC_PHYS_PAGES)) * double(sysconf(_SC_PAGE_SIZE));
-  return std::make_shared<const Dag>(plainDagOf(dag, uint64_t(0.5 * memory / 48), name));
+  // Half of the memory this process may use: a container's limit, not the host's.
+  const MachineMemory memory = machineMemory();
+  return std::make_shared<const Dag>(
+      plainDagOf(dag, memory.bytes / 2 / 48, name, "half of " + memory.source));
 }
 
 uint64_t writeCompactSvdag(const std::string& path, const DagView& dag, SymmetryGroup group,

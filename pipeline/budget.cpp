@@ -1,10 +1,8 @@
 // The build's memory: what the machine has, what --memory may be, and the
 // tile depth and tiles in flight that fit a budget.
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 
 #include "core/error.h"
 #include "core/morton.h"
@@ -32,16 +30,6 @@ constexpr double kBytesPerSolidBrick = 64.0;
 constexpr double kColourBytesPerFaceVoxel = 256.0;
 
 }  // namespace
-
-MachineMemory machineMemory() {
-  MachineMemory m{uint64_t(::sysconf(_SC_PHYS_PAGES)) * uint64_t(::sysconf(_SC_PAGESIZE)),
-                  "this machine's memory"};
-  std::ifstream cgroup("/sys/fs/cgroup/memory.max");  // "max" when there is no limit
-  uint64_t limit = 0;
-  if (cgroup >> limit && limit > 0 && limit < m.bytes)
-    m = {limit, "the memory limit of this cgroup (/sys/fs/cgroup/memory.max)"};
-  return m;
-}
 
 TextureBudget textureBudgetOf(const MemoryPlan& plan) {
   return {plan.textures, "their " + mibText(plan.textures) + " of the " + mibText(plan.total) +

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 
+#include "core/machine_memory.h"  // machineMemory: the machine's, or the cgroup's limit
 #include "formats/mesh/surface_colour.h"
 
 namespace svodag {
@@ -54,13 +55,6 @@ struct MemoryPlan {
 // --memory: give more --memory, or --no-colour".
 TextureBudget textureBudgetOf(const MemoryPlan& plan);
 
-// The memory the build may use at most: the machine's, or the cgroup's
-// limit when lower; `source` says which, for messages.
-struct MachineMemory {
-  uint64_t bytes = 0;
-  std::string source;
-};
-MachineMemory machineMemory();
 // The smallest budget a build is given: the partition's buffer, the
 // vertices and a tile of the smallest depth fit in it.
 constexpr uint64_t kMinimumMemoryBudget = uint64_t{64} << 20;

@@ -60,6 +60,27 @@ pid=
 [ "$rc" = 5 ] || fail "info of a file cut short while read exited $rc: $(cat "$work/cut.out" "$work/cut.err")"
 grep -q "cut.svdag: the file changed or shrank while being read" "$work/cut.err" || fail "its message: $(cat "$work/cut.err")"
 [ ! -s "$work/cut.out" ] || fail "info printed from a changed file: $(cat "$work/cut.out")"
+# info --expand past the memory this process may use, where a container's
+# limit (/sys/fs/cgroup/memory.max) is below the machine's: refused (exit 2,
+# the limit named) before anything is printed, where the expansion went by
+# the machine's memory and would be killed; info without --expand reads the
+# file in place under the same limit. The limit is a file of 4096 bytes
+# mounted in a user namespace (unshare), where that can be done.
+with_cgroup_limit() {
+  unshare -rm sh -c 'mount -t tmpfs none /sys/fs/cgroup && echo "$0" >/sys/fs/cgroup/memory.max && exec "$@"' "$@"
+}
+if with_cgroup_limit 4096 true 2>/dev/null; then
+  rc=0
+  with_cgroup_limit 4096 "$svodag" info --expand "$work/c48.svdag" >"$work/limit.out" 2>"$work/limit.err" || rc=$?
+  [ "$rc" = 2 ] || fail "info --expand past a cgroup's limit exited $rc: $(cat "$work/limit.err")"
+  grep -q "c48.svdag: its plain DAG would hold more than 42 nodes, more than half of the memory limit of this cgroup" \
+    "$work/limit.err" || fail "its message: $(cat "$work/limit.err")"
+  [ ! -s "$work/limit.out" ] || fail "info --expand printed before its refusal: $(cat "$work/limit.out")"
+  with_cgroup_limit 4096 "$svodag" info "$work/c48.svdag" | cmp - "$work/info48" ||
+    fail "info in place under a cgroup's limit"
+else
+  echo "compact_cli_test: no user namespace here: the cgroup limit case was not run" >&2
+fi
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
 
