@@ -26,11 +26,11 @@ using namespace svodag;
 
 namespace {
 
-// The plain DAG's nodes per level, with each level section's checksum
-// where `checksums` has them (a plain file's levels are those sections).
-void printPlainLevels(const DagView& dag, const std::vector<uint64_t>& checksums,
+// The plain DAG's nodes per level (dagNodesPerLevel), with each level
+// section's checksum where `checksums` has them (a plain file's levels are
+// those sections).
+void printPlainLevels(const std::vector<uint64_t>& nodes, const std::vector<uint64_t>& checksums,
                       const char* prefix) {
-  const auto nodes = dagNodesPerLevel(dag);
   uint64_t total = 0;
   for (size_t l = 0; l < nodes.size(); ++l) {
     std::printf("%slevel %2zu    %12llu nodes", prefix, l,
@@ -82,10 +82,13 @@ int runInfo(const std::string& path, bool expand) {
   const SvdagFile file = SvdagFile::open(path, expand);
   const SvdagContents& c = file.contents();
   // Counted from the mapped file after its validation: one rewritten since
-  // gives wrong counts, so it is an I/O error before anything is printed.
+  // gives wrong counts, so it is an I/O error before anything is printed,
+  // a rewrite that kept the file's size and time included.
   const std::vector<CompactLevelCounts> compactLevels =
       c.symmetryGroup ? countCompactLevels(c.compactLevels) : std::vector<CompactLevelCounts>{};
-  file.throwIfChanged();
+  const std::vector<uint64_t> plainNodes =
+      !c.symmetryGroup || expand ? dagNodesPerLevel(c.dag) : std::vector<uint64_t>{};
+  file.throwIfLevelsChanged();
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
   if (c.symmetryGroup)
@@ -110,9 +113,9 @@ int runInfo(const std::string& path, bool expand) {
                 8.0 * double(c.colour->bytes()) / double(c.voxelCount));
   if (c.symmetryGroup) {
     printCompactLevels(c, compactLevels);
-    if (expand) printPlainLevels(c.dag, {}, "plain ");
+    if (expand) printPlainLevels(plainNodes, {}, "plain ");
   } else {
-    printPlainLevels(c.dag, c.levelChecksums, "");
+    printPlainLevels(plainNodes, c.levelChecksums, "");
   }
   std::printf("metadata    %s\n", c.metadataJson.c_str());
   return 0;

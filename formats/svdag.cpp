@@ -277,6 +277,19 @@ SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
   return openDescriptor(fd, path, expandCompact);
 }
 
+void SvdagFile::throwIfLevelsChanged() const {
+  throwIfChanged();
+  const SvdagContents& c = contents_;
+  std::vector<std::span<const uint8_t>> levels = c.compactLevels;
+  if (!c.symmetryGroup) {  // a compact file's dag, when expanded, is in memory
+    for (const std::span<const uint32_t> words : c.dag.interior) levels.push_back(asBytes(words));
+    levels.push_back(asBytes(c.dag.leaves));
+  }
+  for (size_t l = 0; l < levels.size(); ++l)
+    if (checksum(levels[l]) != c.levelChecksums[l])
+      throw Error(ErrorKind::Io, fileChangedMessage(path_));
+}
+
 SvdagFile SvdagFile::openDescriptor(int fd, const std::string& name, bool expandCompact,
                                     CompactCheck check) {
   SvdagFile file;

@@ -93,6 +93,12 @@ class SvdagFile {
   // Error(Io) when the file was cut short or rewritten since it was opened:
   // what was read from it since then is not to be trusted (FileMapping).
   void throwIfChanged() const { mapping_.throwIfChanged(); }
+  // throwIfChanged, then the level sections hashed again against the
+  // checksums validated: a rewrite in place that kept the file's size and
+  // modification time (`rsync --inplace --times`, `touch -r`, a timestamp
+  // coarser than the rewrite), which throwIfChanged cannot see. For a
+  // reader that prints what it counted in the mapped levels (svodag info).
+  void throwIfLevelsChanged() const;
 
  private:
   SvdagFile() = default;

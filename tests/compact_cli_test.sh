@@ -81,6 +81,29 @@ if with_cgroup_limit 4096 true 2>/dev/null; then
 else
   echo "compact_cli_test: no user namespace here: the cgroup limit case was not run" >&2
 fi
+# A file rewritten in place after its validation with its size and
+# modification time kept (rsync --inplace --times, touch -r): info hashes
+# the levels it counted again, an I/O error (exit 5) with nothing printed,
+# of a compact file and of a plain one, where the counts of the new bytes
+# were printed beside the old checksums with exit 0.
+for kind in c48 plain; do
+  cp "$work/$kind.svdag" "$work/same.svdag"
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$work/same.svdag" >"$work/same.out" 2>"$work/same.err" &
+  pid=$!
+  wait_stopped "$pid"
+  size=$(stat -c %s "$work/same.svdag")
+  touch -r "$work/same.svdag" "$work/same.time"
+  head -c $((size - 2000)) /dev/urandom | dd of="$work/same.svdag" bs=1000 seek=1 conv=notrunc 2>/dev/null
+  touch -r "$work/same.time" "$work/same.svdag"
+  [ "$(stat -c %s "$work/same.svdag")" = "$size" ] || fail "the rewrite changed the size"
+  kill -CONT "$pid"
+  rc=0
+  wait "$pid" || rc=$?
+  pid=
+  [ "$rc" = 5 ] || fail "info of a $kind file rewritten with its time kept exited $rc: $(cat "$work/same.out" "$work/same.err")"
+  grep -q "same.svdag: the file changed or shrank while being read" "$work/same.err" || fail "its message: $(cat "$work/same.err")"
+  [ ! -s "$work/same.out" ] || fail "info printed from a rewritten $kind file: $(cat "$work/same.out")"
+done
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
 
