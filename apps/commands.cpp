@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <iostream>
 #include <new>
 
 #include "core/error.h"
@@ -165,6 +166,19 @@ int reportFailure() {
   } catch (const std::exception& e) {
     std::fprintf(stderr, "svodag: internal error: %s\n", e.what());
     return static_cast<int>(ErrorKind::Internal);
+  }
+}
+
+int finishStandardOutput(int exitCode) {
+  // std::cout is synced with stdio: its writes went through stdout's buffer.
+  errno = 0;
+  const bool flushed = std::fflush(stdout) == 0;
+  const int err = errno ? errno : EIO;  // an earlier write's errno is gone
+  if (exitCode != 0 || (flushed && !std::ferror(stdout) && std::cout.good())) return exitCode;
+  try {
+    throwIoError("standard output", "cannot write", err);
+  } catch (...) {
+    return reportFailure();
   }
 }
 

@@ -60,6 +60,12 @@ void ignoreFileSizeSignal();
 // of its class (docs/cli.md).
 int reportFailure();
 
+// Each executable's main returns through it, with its command's exit code:
+// a command that did its work but whose standard output could not be
+// written (`>/dev/full`, a full disk, a closed pipe where SIGPIPE is
+// ignored) failed, exit 5 with the error on stderr, not 0.
+int finishStandardOutput(int exitCode);
+
 class Error;
 // What reportFailure writes for `e`: "svodag: error: MESSAGE\n", the
 // message on one line (a newline or carriage return in it, from a file's

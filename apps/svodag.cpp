@@ -260,7 +260,7 @@ int runBuildEach(const BuildOptions& batch) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int runSvodag(int argc, char** argv) {
   ignoreFileSizeSignal();
   CLI::App app{"svodag: triangle meshes to sparse voxel DAGs"};
   app.require_subcommand(1);
@@ -505,3 +505,6 @@ int main(int argc, char** argv) {
   }
   return 0;
 }
+
+// What the command printed is part of its work (finishStandardOutput).
+int main(int argc, char** argv) { return finishStandardOutput(runSvodag(argc, argv)); }

@@ -135,7 +135,7 @@ int runPreview(const PreviewCommand& c) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int runSvodagRender(int argc, char** argv) {
   ignoreFileSizeSignal();
   CLI::App app{
       "svodag-render: `svodag render`, which writes pictures through OpenImageIO (svodag runs it "
@@ -153,3 +153,6 @@ int main(int argc, char** argv) {
     return reportFailure();
   }
 }
+
+// What the command printed is part of its work (finishStandardOutput).
+int main(int argc, char** argv) { return finishStandardOutput(runSvodagRender(argc, argv)); }

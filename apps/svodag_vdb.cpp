@@ -83,7 +83,7 @@ int runImportVdb(const VdbCommands& c, uint64_t memoryLimit) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int runSvodagVdb(int argc, char** argv) {
   ignoreFileSizeSignal();
   CLI::App app{"svodag-vdb: svodag's commands that use OpenVDB (svodag runs it for them)"};
   app.require_subcommand(1);
@@ -102,3 +102,6 @@ int main(int argc, char** argv) {
     return reportFailure();
   }
 }
+
+// What the command printed is part of its work (finishStandardOutput).
+int main(int argc, char** argv) { return finishStandardOutput(runSvodagVdb(argc, argv)); }

@@ -236,4 +236,28 @@ PY
 expect 3 "points.gltf: no triangles \(.*points.gltf: mesh 0 primitive 0: points or lines \(mode 0\) have no surface; skipped\)$" \
   build "$work/points.gltf" -o "$work/points.svdag" --depth 5
 
+# Standard output that cannot be written: the command's result is lost, so
+# it failed (exit 5, the error on stderr, a full disk's failure-kind line),
+# where it exited 0. A full device (/dev/full), and a pipe whose reader has
+# gone with SIGPIPE ignored (its read end closed before svodag starts).
+"$svodag" build "$work/cube.obj" -o "$work/cube.svdag" --depth 5 --progress none 2>/dev/null
+for command in "info $work/cube.svdag" "verify $work/cube.svdag" "stats $work/cube.svdag --json"; do
+  code=0
+  # shellcheck disable=SC2086  # the command's words
+  "$svodag" $command >/dev/full 2>"$work/err" || code=$?
+  [ "$code" = 5 ] || fail "svodag $command >/dev/full: exit $code: $(cat "$work/err")"
+  grep -q "^svodag: error: standard output: cannot write: No space left on device (the disk is full)$" "$work/err" ||
+    fail "svodag $command >/dev/full: $(cat "$work/err")"
+  [ "$(tail -1 "$work/err")" = "svodag: failure-kind: disk-full" ] || fail "svodag $command >/dev/full: no failure-kind line"
+done
+python3 - "$svodag" "$work/cube.svdag" <<'PY2' || fail "info into a closed pipe"
+import os, signal, subprocess, sys
+read, write = os.pipe()
+os.close(read)
+run = subprocess.run([sys.argv[1], "info", sys.argv[2]], stdout=write, stderr=subprocess.PIPE,
+                     preexec_fn=lambda: signal.signal(signal.SIGPIPE, signal.SIG_IGN))
+assert run.returncode == 5, (run.returncode, run.stderr)
+assert run.stderr == b"svodag: error: standard output: cannot write: Broken pipe\n", run.stderr
+PY2
+
 echo "cli_attack_test: ok"
