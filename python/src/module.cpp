@@ -20,6 +20,7 @@
 
 #include "cells.h"
 #include "core/error.h"
+#include "core/machine_memory.h"
 #include "core/parallel.h"
 #include "level_reader.h"
 #include "render/compact_trace.h"
@@ -80,11 +81,12 @@ size_t rowCount(const Rows& rows, const char* what) {
   return size_t(rows.shape(0));
 }
 
-// What this process may still allocate: the machine's memory, or less under
-// a ulimit on its address space (then bad_alloc would come first).
-long double machineMemory() {
+// What this process may still allocate: the machine's memory or a cgroup's
+// lower limit (core/machine_memory.h), or less under a ulimit on its
+// address space (then bad_alloc would come first).
+long double memoryLeft() {
   const long double pageSize = (long double)sysconf(_SC_PAGESIZE);
-  long double memory = (long double)sysconf(_SC_PHYS_PAGES) * pageSize;
+  long double memory = (long double)machineMemory().bytes;
   rlimit limit{};
   if (getrlimit(RLIMIT_AS, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY) {
     long double mapped = 0;  // the address space in use, /proc/self/statm's first field
@@ -168,7 +170,7 @@ class NativeDag {
       bound *= (long double)std::max<int64_t>(
           0, std::min(box.hi[a], int64_t{1} << level) - std::max(box.lo[a], int64_t{0}));
     if (level >= reader_->depth() - 1) bound = std::min(bound, (long double)reader_->voxelCount());
-    const long double memory = machineMemory(), rowBytes = 3 * sizeof(int32_t);
+    const long double memory = memoryLeft(), rowBytes = 3 * sizeof(int32_t);
     if (bound * rowBytes > memory) {
       py::gil_scoped_release release;
       const uint64_t cells = countCells(levels(), level, box, uint64_t(memory / rowBytes));
@@ -201,7 +203,7 @@ class NativeDag {
     // Refused before allocating: a few bytes of colour can claim 2^30 cells
     // of one colour, each 3 bytes here.
     const uint64_t cells = colourAttribute().cellCount(level);
-    const long double memory = machineMemory();
+    const long double memory = memoryLeft();
     if ((long double)cells * sizeof(Srgb8) > memory)
       throw Error(ErrorKind::Limit, reader_->name() + ": colours: level " + std::to_string(level) +
                                         " holds " + std::to_string(cells) +
@@ -233,7 +235,7 @@ class NativeDag {
     // Refused before allocating: a box larger than the machine's memory.
     const long double count =
         (long double)(box.hi[0] - box.lo[0]) * (box.hi[1] - box.lo[1]) * (box.hi[2] - box.lo[2]);
-    const long double memory = machineMemory();
+    const long double memory = memoryLeft();
     if (count > memory)
       throw Error(ErrorKind::Limit, "dense: the box holds " +
                                         std::to_string(uint64_t(std::min(count, 1e19L))) +

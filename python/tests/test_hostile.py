@@ -187,6 +187,27 @@ def write_svdag(path, version, depth, voxels, sections):
     return str(path)
 
 
+def test_the_memory_bound_is_a_cgroups_limit_where_lower(tmp_path):
+    """In a container whose cgroup limit (/sys/fs/cgroup/memory.max) is below
+    the machine's memory, voxels() is refused by that limit, not listed past
+    it (where it would be killed): 2^21 rows of 12 bytes under a 1 MiB limit,
+    mounted in a user namespace."""
+    if subprocess.run(["unshare", "-rm", "true"], capture_output=True).returncode != 0:
+        pytest.skip("no user namespace here to mount a cgroup limit in")
+    line = tiny_dag(tmp_path / "line.svdag", 21, [0x3, 0, 0], 0x303)  # 2^21 voxels in a row
+    script = ("import sys, svodag\n"
+              "try:\n    print(len(svodag.open(sys.argv[1]).voxels(21)))\n"
+              "except svodag.Error as e:\n    print(e.exit_code, e)\n")
+    limited = subprocess.run(
+        ["unshare", "-rm", "sh", "-c",
+         'mount -t tmpfs none /sys/fs/cgroup && echo 1048576 >/sys/fs/cgroup/memory.max && exec "$@"',
+         "sh", sys.executable, "-c", script, line], capture_output=True, text=True, check=True)
+    assert limited.stdout.startswith("7 ") and "voxels: level 21 holds more than 87381 cells" in limited.stdout, \
+        limited.stdout + limited.stderr
+    free = subprocess.run([sys.executable, "-c", script, line], capture_output=True, text=True, check=True)
+    assert free.stdout == f"{1 << 21}\n", free.stdout + free.stderr
+
+
 def test_voxels_of_more_cells_than_memory_are_refused_before_listing(cli, tmp_path):
     """A few hundred bytes can hold 2^63 voxels: voxels() counts a level's
     cells from the DAG's nodes before it lists them, whatever the box."""
