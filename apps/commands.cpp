@@ -173,10 +173,12 @@ int finishStandardOutput(int exitCode) {
   // std::cout is synced with stdio: its writes went through stdout's buffer.
   errno = 0;
   const bool flushed = std::fflush(stdout) == 0;
-  const int err = errno ? errno : EIO;  // an earlier write's errno is gone
+  const int err = errno;
   if (exitCode != 0 || (flushed && !std::ferror(stdout) && std::cout.good())) return exitCode;
   try {
-    throwIoError("standard output", "cannot write", err);
+    if (!flushed && err != 0) throwIoError("standard output", "cannot write", err);
+    // A write before the last failed (more output than stdio's buffer): its errno is gone.
+    throw Error(ErrorKind::Io, "standard output: cannot write: an earlier write failed");
   } catch (...) {
     return reportFailure();
   }

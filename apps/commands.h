@@ -63,7 +63,9 @@ int reportFailure();
 // Each executable's main returns through it, with its command's exit code:
 // a command that did its work but whose standard output could not be
 // written (`>/dev/full`, a full disk, a closed pipe where SIGPIPE is
-// ignored) failed, exit 5 with the error on stderr, not 0.
+// ignored) failed, exit 5 with the error on stderr, not 0. Its errno (and
+// so a full disk's failure-kind line) only where the last flush failed: of
+// a write before it, stdio keeps only that it failed.
 int finishStandardOutput(int exitCode);
 
 class Error;

@@ -250,6 +250,32 @@ for command in "info $work/cube.svdag" "verify $work/cube.svdag" "stats $work/cu
     fail "svodag $command >/dev/full: $(cat "$work/err")"
   [ "$(tail -1 "$work/err")" = "svodag: failure-kind: disk-full" ] || fail "svodag $command >/dev/full: no failure-kind line"
 done
+# More output than stdio's buffer (a file whose metadata holds 100 kB,
+# resealed): a write before the last failed, and that is said.
+python3 - "$work/cube.svdag" "$work/wordy.svdag" <<'PY2'
+import ctypes, ctypes.util, json, struct, sys
+xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
+xxh3.restype, xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
+data = bytearray(open(sys.argv[1], "rb").read())
+count = struct.unpack_from("<I", data, 16)[0]
+kind, level, offset, length, items, _ = struct.unpack_from("<IIQQQQ", data, 80 + 40 * (count - 1))
+assert offset + length + 7 >= len(data), "the metadata is the last section"
+metadata = json.loads(bytes(data[offset:offset + length]))
+metadata["pad"] = "x" * 100000
+text = json.dumps(metadata).encode()
+data = data[:offset] + text  # the last section ends the file
+struct.pack_into("<IIQQQQ", data, 80 + 40 * (count - 1), kind, level, offset, len(text), len(text),
+                 xxh3(text, len(text)))
+struct.pack_into("<Q", data, 64, xxh3(bytes(data[80:80 + 40 * count]), 40 * count))
+struct.pack_into("<Q", data, 72, xxh3(bytes(data[:72]), 72))
+open(sys.argv[2], "wb").write(data)
+PY2
+[ "$("$svodag" info "$work/wordy.svdag" | wc -c)" -gt 100000 ] || fail "the wordy file's info"
+code=0
+"$svodag" info "$work/wordy.svdag" >/dev/full 2>"$work/err" || code=$?
+[ "$code" = 5 ] || fail "info of 100 kB >/dev/full: exit $code: $(cat "$work/err")"
+[ "$(cat "$work/err")" = "svodag: error: standard output: cannot write: an earlier write failed" ] ||
+  fail "info of 100 kB >/dev/full: $(cat "$work/err")"
 python3 - "$svodag" "$work/cube.svdag" <<'PY2' || fail "info into a closed pipe"
 import os, signal, subprocess, sys
 read, write = os.pipe()
