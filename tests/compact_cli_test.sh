@@ -46,20 +46,27 @@ PY
   [ "$(exit_of env SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info --expand "$work/c$symmetry.svdag")" -eq 137 ] ||
     fail "info --expand $symmetry did not expand"
 done
-# A compact file cut short in place after its validation, before info
-# walks its levels (held there): an I/O error, no counts of the new bytes.
+# info_of_changed FILE WHAT COMMAND...: info of FILE held after its
+# validation, before it walks the levels, while COMMAND changes the file:
+# an I/O error (exit 5) naming it, and nothing printed.
+info_of_changed() {
+  local file=$1 what=$2 rc=0
+  shift 2
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$file" >"$work/changed.out" 2>"$work/changed.err" &
+  pid=$!
+  wait_stopped "$pid"
+  "$@"
+  kill -CONT "$pid"
+  wait "$pid" || rc=$?
+  pid=
+  [ "$rc" = 5 ] || fail "info of a file $what exited $rc: $(cat "$work/changed.out" "$work/changed.err")"
+  grep -q "$(basename "$file"): the file changed or shrank while being read" "$work/changed.err" ||
+    fail "info of a file $what: $(cat "$work/changed.err")"
+  [ ! -s "$work/changed.out" ] || fail "info printed from a file $what: $(cat "$work/changed.out")"
+}
+# A compact file cut short in place: no counts of the new bytes.
 cp "$work/c48.svdag" "$work/cut.svdag"
-SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$work/cut.svdag" >"$work/cut.out" 2>"$work/cut.err" &
-pid=$!
-wait_stopped "$pid"
-truncate -s 4096 "$work/cut.svdag"
-kill -CONT "$pid"
-rc=0
-wait "$pid" || rc=$?
-pid=
-[ "$rc" = 5 ] || fail "info of a file cut short while read exited $rc: $(cat "$work/cut.out" "$work/cut.err")"
-grep -q "cut.svdag: the file changed or shrank while being read" "$work/cut.err" || fail "its message: $(cat "$work/cut.err")"
-[ ! -s "$work/cut.out" ] || fail "info printed from a changed file: $(cat "$work/cut.out")"
+info_of_changed "$work/cut.svdag" "cut short while read" truncate -s 4096 "$work/cut.svdag"
 # info --expand past the memory this process may use, where a container's
 # limit (/sys/fs/cgroup/memory.max) is below the machine's: refused (exit 2,
 # the limit named) before anything is printed, where the expansion went by
@@ -86,23 +93,19 @@ fi
 # the levels it counted again, an I/O error (exit 5) with nothing printed,
 # of a compact file and of a plain one, where the counts of the new bytes
 # were printed beside the old checksums with exit 0.
+# rewrite_keeping_time FILE: all but its first and last 1000 bytes
+# rewritten in place, its size and modification time kept.
+rewrite_keeping_time() {
+  local size
+  size=$(stat -c %s "$1")
+  touch -r "$1" "$work/same.time"
+  head -c $((size - 2000)) /dev/urandom | dd of="$1" bs=1000 seek=1 conv=notrunc 2>/dev/null
+  touch -r "$work/same.time" "$1"
+  [ "$(stat -c %s "$1")" = "$size" ] || fail "the rewrite changed the size"
+}
 for kind in c48 plain; do
   cp "$work/$kind.svdag" "$work/same.svdag"
-  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$work/same.svdag" >"$work/same.out" 2>"$work/same.err" &
-  pid=$!
-  wait_stopped "$pid"
-  size=$(stat -c %s "$work/same.svdag")
-  touch -r "$work/same.svdag" "$work/same.time"
-  head -c $((size - 2000)) /dev/urandom | dd of="$work/same.svdag" bs=1000 seek=1 conv=notrunc 2>/dev/null
-  touch -r "$work/same.time" "$work/same.svdag"
-  [ "$(stat -c %s "$work/same.svdag")" = "$size" ] || fail "the rewrite changed the size"
-  kill -CONT "$pid"
-  rc=0
-  wait "$pid" || rc=$?
-  pid=
-  [ "$rc" = 5 ] || fail "info of a $kind file rewritten with its time kept exited $rc: $(cat "$work/same.out" "$work/same.err")"
-  grep -q "same.svdag: the file changed or shrank while being read" "$work/same.err" || fail "its message: $(cat "$work/same.err")"
-  [ ! -s "$work/same.out" ] || fail "info printed from a rewritten $kind file: $(cat "$work/same.out")"
+  info_of_changed "$work/same.svdag" "($kind) rewritten with its time kept" rewrite_keeping_time "$work/same.svdag"
 done
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
