@@ -150,4 +150,48 @@ TEST(CompactWalk, LevelsRewrittenAfterValidationAreWalkedWithinThem) {
   std::filesystem::remove(path);
 }
 
+// Levels at the limits of each layout, made by hand (an encoder never writes
+// references of 64 bits: no level holds 2^58 nodes): countCompactLevels
+// counts each code's references at its stored width, a reference that
+// straddles a ninth byte included, and under layout 1 every child but the
+// first following a sibling.
+TEST(CompactWalk, LevelCountsAtTheWidthsLimits) {
+  // Octant o's code in bits 2o..2o+1 of the 16-bit header.
+  const auto node = [](std::vector<uint8_t>& level, const std::array<int, 8>& codes,
+                       const std::array<int, 4>& width) {
+    uint32_t header = 0;
+    uint64_t bits = 16;
+    for (int o = 0; o < 8; ++o) header |= uint32_t(codes[size_t(o)]) << (2 * o);
+    for (int code : codes) bits += uint64_t(width[size_t(code)]);
+    std::vector<uint8_t> bytes((bits + 7) / 8, 0xA5);  // the references' bits: any
+    bytes[0] = uint8_t(header), bytes[1] = uint8_t(header >> 8);
+    level.insert(level.end(), bytes.begin(), bytes.end());
+  };
+  // Layout 0: widths 62, 63, 64; two nodes of eight children.
+  std::vector<uint8_t> wide = {62, 63, 64, 48, 0, compact::kLayoutWidths, 0, 0};
+  node(wide, {1, 2, 3, 3, 2, 1, 1, 3}, {0, 62, 63, 64});
+  node(wide, {3, 3, 3, 3, 3, 3, 3, 3}, {0, 62, 63, 64});
+  // Layout 1: widths 1 and 64, code 3 follows (its 6 transform bits stored).
+  std::vector<uint8_t> follows = {1, 64, 0, 48, 0, compact::kLayoutFollows, 0, 0};
+  node(follows, {1, 3, 3, 3, 3, 3, 3, 3}, {0, 1, 64, 6});
+  node(follows, {0, 0, 0, 0, 0, 0, 0, 2}, {0, 1, 64, 6});
+  const std::vector<uint8_t> leaves(24, 0xFF);
+  const std::vector<CompactLevelCounts> counts =
+      countCompactLevels({std::span<const uint8_t>(wide), std::span<const uint8_t>(follows),
+                          std::span<const uint8_t>(leaves)});
+  ASSERT_EQ(counts.size(), 3u);
+  EXPECT_EQ(counts[0].nodes, 2u);
+  EXPECT_EQ(counts[0].bytes, 8 + 65 + 66u);  // 16 + 3*62 + 2*63 + 3*64 bits; 16 + 8*64
+  EXPECT_EQ(counts[0].layout, compact::kLayoutWidths);
+  EXPECT_EQ(counts[0].widths, (std::array<int, 4>{0, 62, 63, 64}));
+  EXPECT_EQ(counts[0].references, (std::array<uint64_t, 4>{0, 3, 2, 11}));
+  EXPECT_EQ(counts[1].nodes, 2u);
+  EXPECT_EQ(counts[1].layout, compact::kLayoutFollows);
+  EXPECT_EQ(counts[1].widths, (std::array<int, 4>{0, 1, 64, 6}));
+  EXPECT_EQ(counts[1].references, (std::array<uint64_t, 4>{0, 1, 1, 7}));
+  EXPECT_EQ(counts[1].referenceCount(), 9u);
+  EXPECT_TRUE(counts[2].leaves);
+  EXPECT_EQ(counts[2].nodes, 3u);
+}
+
 }  // namespace svodag
