@@ -95,8 +95,9 @@ class SvdagFile {
   void throwIfChanged() const { mapping_.throwIfChanged(); }
   // throwIfChanged, then the level sections hashed again against the
   // checksums validated: a rewrite in place that kept the file's size and
-  // modification time (`rsync --inplace --times`, `touch -r`, a timestamp
-  // coarser than the rewrite), which throwIfChanged cannot see. For a
+  // modification time (`touch -r`, a timestamp coarser than the rewrite,
+  // `rsync --inplace --times` from a source of the same size and time),
+  // which throwIfChanged cannot see. For a
   // reader that prints what it counted in the mapped levels (svodag info).
   void throwIfLevelsChanged() const;
 

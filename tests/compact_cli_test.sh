@@ -89,7 +89,7 @@ else
   echo "compact_cli_test: no user namespace here: the cgroup limit case was not run" >&2
 fi
 # A file rewritten in place after its validation with its size and
-# modification time kept (rsync --inplace --times, touch -r): info hashes
+# modification time kept (touch -r, a coarse timestamp): info hashes
 # the levels it counted again, an I/O error (exit 5) with nothing printed,
 # of a compact file and of a plain one, where the counts of the new bytes
 # were printed beside the old checksums with exit 0.
