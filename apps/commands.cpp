@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <iostream>
 #include <new>
 
 #include "core/error.h"
@@ -165,6 +166,21 @@ int reportFailure() {
   } catch (const std::exception& e) {
     std::fprintf(stderr, "svodag: internal error: %s\n", e.what());
     return static_cast<int>(ErrorKind::Internal);
+  }
+}
+
+int finishStandardOutput(int exitCode) {
+  // std::cout is synced with stdio: its writes went through stdout's buffer.
+  errno = 0;
+  const bool flushed = std::fflush(stdout) == 0;
+  const int err = errno;
+  if (exitCode != 0 || (flushed && !std::ferror(stdout) && std::cout.good())) return exitCode;
+  try {
+    if (!flushed && err != 0) throwIoError("standard output", "cannot write", err);
+    // A write before the last failed (more output than stdio's buffer): its errno is gone.
+    throw Error(ErrorKind::Io, "standard output: cannot write: an earlier write failed");
+  } catch (...) {
+    return reportFailure();
   }
 }
 

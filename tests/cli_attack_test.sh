@@ -236,4 +236,54 @@ PY
 expect 3 "points.gltf: no triangles \(.*points.gltf: mesh 0 primitive 0: points or lines \(mode 0\) have no surface; skipped\)$" \
   build "$work/points.gltf" -o "$work/points.svdag" --depth 5
 
+# Standard output that cannot be written: the command's result is lost, so
+# it failed (exit 5, the error on stderr, a full disk's failure-kind line),
+# where it exited 0. A full device (/dev/full), and a pipe whose reader has
+# gone with SIGPIPE ignored (its read end closed before svodag starts).
+"$svodag" build "$work/cube.obj" -o "$work/cube.svdag" --depth 5 --progress none 2>/dev/null
+for command in "info $work/cube.svdag" "verify $work/cube.svdag" "stats $work/cube.svdag --json"; do
+  code=0
+  # shellcheck disable=SC2086  # the command's words
+  "$svodag" $command >/dev/full 2>"$work/err" || code=$?
+  [ "$code" = 5 ] || fail "svodag $command >/dev/full: exit $code: $(cat "$work/err")"
+  grep -q "^svodag: error: standard output: cannot write: No space left on device (the disk is full)$" "$work/err" ||
+    fail "svodag $command >/dev/full: $(cat "$work/err")"
+  [ "$(tail -1 "$work/err")" = "svodag: failure-kind: disk-full" ] || fail "svodag $command >/dev/full: no failure-kind line"
+done
+# More output than stdio's buffer (a file whose metadata holds 100 kB,
+# resealed): a write before the last failed, and that is said.
+python3 - "$work/cube.svdag" "$work/wordy.svdag" <<'PY2'
+import ctypes, ctypes.util, json, struct, sys
+xxh3 = ctypes.CDLL(ctypes.util.find_library("xxhash")).XXH3_64bits
+xxh3.restype, xxh3.argtypes = ctypes.c_uint64, [ctypes.c_char_p, ctypes.c_size_t]
+data = bytearray(open(sys.argv[1], "rb").read())
+count = struct.unpack_from("<I", data, 16)[0]
+kind, level, offset, length, items, _ = struct.unpack_from("<IIQQQQ", data, 80 + 40 * (count - 1))
+assert offset + length + 7 >= len(data), "the metadata is the last section"
+metadata = json.loads(bytes(data[offset:offset + length]))
+metadata["pad"] = "x" * 100000
+text = json.dumps(metadata).encode()
+data = data[:offset] + text  # the last section ends the file
+struct.pack_into("<IIQQQQ", data, 80 + 40 * (count - 1), kind, level, offset, len(text), len(text),
+                 xxh3(text, len(text)))
+struct.pack_into("<Q", data, 64, xxh3(bytes(data[80:80 + 40 * count]), 40 * count))
+struct.pack_into("<Q", data, 72, xxh3(bytes(data[:72]), 72))
+open(sys.argv[2], "wb").write(data)
+PY2
+[ "$("$svodag" info "$work/wordy.svdag" | wc -c)" -gt 100000 ] || fail "the wordy file's info"
+code=0
+"$svodag" info "$work/wordy.svdag" >/dev/full 2>"$work/err" || code=$?
+[ "$code" = 5 ] || fail "info of 100 kB >/dev/full: exit $code: $(cat "$work/err")"
+[ "$(cat "$work/err")" = "svodag: error: standard output: cannot write: an earlier write failed" ] ||
+  fail "info of 100 kB >/dev/full: $(cat "$work/err")"
+python3 - "$svodag" "$work/cube.svdag" <<'PY2' || fail "info into a closed pipe"
+import os, signal, subprocess, sys
+read, write = os.pipe()
+os.close(read)
+run = subprocess.run([sys.argv[1], "info", sys.argv[2]], stdout=write, stderr=subprocess.PIPE,
+                     preexec_fn=lambda: signal.signal(signal.SIGPIPE, signal.SIG_IGN))
+assert run.returncode == 5, (run.returncode, run.stderr)
+assert run.stderr == b"svodag: error: standard output: cannot write: Broken pipe\n", run.stderr
+PY2
+
 echo "cli_attack_test: ok"

@@ -46,20 +46,67 @@ PY
   [ "$(exit_of env SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info --expand "$work/c$symmetry.svdag")" -eq 137 ] ||
     fail "info --expand $symmetry did not expand"
 done
-# A compact file cut short in place after its validation, before info
-# walks its levels (held there): an I/O error, no counts of the new bytes.
+# info_of_changed FILE WHAT COMMAND...: info of FILE held after its
+# validation, before it walks the levels, while COMMAND changes the file:
+# an I/O error (exit 5) naming it, and nothing printed.
+info_of_changed() {
+  local file=$1 what=$2 rc=0
+  shift 2
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$file" >"$work/changed.out" 2>"$work/changed.err" &
+  pid=$!
+  wait_stopped "$pid"
+  "$@"
+  kill -CONT "$pid"
+  wait "$pid" || rc=$?
+  pid=
+  [ "$rc" = 5 ] || fail "info of a file $what exited $rc: $(cat "$work/changed.out" "$work/changed.err")"
+  grep -q "$(basename "$file"): the file changed or shrank while being read" "$work/changed.err" ||
+    fail "info of a file $what: $(cat "$work/changed.err")"
+  [ ! -s "$work/changed.out" ] || fail "info printed from a file $what: $(cat "$work/changed.out")"
+}
+# A compact file cut short in place: no counts of the new bytes.
 cp "$work/c48.svdag" "$work/cut.svdag"
-SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$work/cut.svdag" >"$work/cut.out" 2>"$work/cut.err" &
-pid=$!
-wait_stopped "$pid"
-truncate -s 4096 "$work/cut.svdag"
-kill -CONT "$pid"
-rc=0
-wait "$pid" || rc=$?
-pid=
-[ "$rc" = 5 ] || fail "info of a file cut short while read exited $rc: $(cat "$work/cut.out" "$work/cut.err")"
-grep -q "cut.svdag: the file changed or shrank while being read" "$work/cut.err" || fail "its message: $(cat "$work/cut.err")"
-[ ! -s "$work/cut.out" ] || fail "info printed from a changed file: $(cat "$work/cut.out")"
+info_of_changed "$work/cut.svdag" "cut short while read" truncate -s 4096 "$work/cut.svdag"
+# info --expand past the memory this process may use, where a container's
+# limit (/sys/fs/cgroup/memory.max) is below the machine's: refused (exit 2,
+# the limit named) before anything is printed, where the expansion went by
+# the machine's memory and would be killed; info without --expand reads the
+# file in place under the same limit. The limit is a file of 4096 bytes
+# mounted in a user namespace (unshare), where that can be done.
+with_cgroup_limit() {
+  unshare -rm sh -c 'mount -t tmpfs none /sys/fs/cgroup && echo "$0" >/sys/fs/cgroup/memory.max && exec "$@"' "$@"
+}
+if with_cgroup_limit 4096 true 2>/dev/null; then
+  rc=0
+  with_cgroup_limit 4096 "$svodag" info --expand "$work/c48.svdag" >"$work/limit.out" 2>"$work/limit.err" || rc=$?
+  [ "$rc" = 2 ] || fail "info --expand past a cgroup's limit exited $rc: $(cat "$work/limit.err")"
+  grep -q "c48.svdag: its plain DAG would hold more than 42 nodes, more than half of the memory limit of this cgroup" \
+    "$work/limit.err" || fail "its message: $(cat "$work/limit.err")"
+  [ ! -s "$work/limit.out" ] || fail "info --expand printed before its refusal: $(cat "$work/limit.out")"
+  with_cgroup_limit 4096 "$svodag" info "$work/c48.svdag" | cmp - "$work/info48" ||
+    fail "info in place under a cgroup's limit"
+else
+  echo "compact_cli_test: no user namespace here: the cgroup limit case was not run" >&2
+fi
+# A file rewritten in place after its validation with its size and
+# modification time kept (touch -r, a coarse timestamp): info hashes
+# the levels it counted again, an I/O error (exit 5) with nothing printed,
+# of a compact file and of a plain one, where the counts of the new bytes
+# were printed beside the old checksums with exit 0.
+# rewrite_keeping_time FILE: all but its first and last 1000 bytes
+# rewritten in place, its size and modification time kept.
+rewrite_keeping_time() {
+  local size
+  size=$(stat -c %s "$1")
+  touch -r "$1" "$work/same.time"
+  head -c $((size - 2000)) /dev/urandom | dd of="$1" bs=1000 seek=1 conv=notrunc 2>/dev/null
+  touch -r "$work/same.time" "$1"
+  [ "$(stat -c %s "$1")" = "$size" ] || fail "the rewrite changed the size"
+}
+for kind in c48 plain; do
+  cp "$work/$kind.svdag" "$work/same.svdag"
+  info_of_changed "$work/same.svdag" "($kind) rewritten with its time kept" rewrite_keeping_time "$work/same.svdag"
+done
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
 
