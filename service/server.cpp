@@ -90,6 +90,7 @@ struct Request {
   // it, or with the verdict on the file it asked for (Catalog::find).
   std::optional<std::chrono::steady_clock::time_point> waitUntil;
   std::optional<FileIdentity> askedFor;
+  bool answerBeforeStop = false;  // resumed as the server stops: it waits for this answer
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
     if (arriving) --*arriving;
@@ -131,6 +132,11 @@ size_t unescape(void*, struct MHD_Connection*, char* s) { return http::percentDe
 
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
+
+// How long a stopping server waits for its 503s to the requests that waited
+// for a validation to be sent: they are small (in the socket's buffer at
+// once); only a client that never reads is not waited for past this.
+constexpr auto kStopAnswerWait = std::chrono::seconds(5);
 
 // Error texts can quote bytes of a mesh: never let them break the JSON.
 std::string dumpJson(const Json& j) {
@@ -254,12 +260,17 @@ struct Server::State {
   // Requests suspended until a DAG's validation ends or their wait runs out.
   struct Waiter {
     MHD_Connection* connection;
+    Request* request;
     std::string id;
     std::chrono::steady_clock::time_point until;
   };
   std::mutex waitersMutex;
   std::vector<Waiter> waiters;
   bool closing = false;  // the server stops: no request waits any more
+  // Requests resumed as the server stops whose 503 is not sent yet
+  // (libmicrohttpd's stop closes a connection with its answer unsent).
+  size_t stopAnswersDue = 0;
+  std::condition_variable stopAnswered;
 
   State(ServerConfig c, Catalog& cat, JobRunner& j)
       : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
@@ -368,7 +379,7 @@ struct Server::State {
     dag = catalog.find(id, &failure, &req.askedFor);
     if (dag || failure.kind != FailureKind::Validating || closing) return dag;
     MHD_suspend_connection(c);
-    waiters.push_back({c, id, *req.waitUntil});
+    waiters.push_back({c, &req, id, *req.waitUntil});
     suspended = true;
     return dag;
   }
@@ -1306,6 +1317,11 @@ struct Server::State {
     auto* req = static_cast<Request*>(*context);
     if (!req) return;
     self->completed(*req, how);
+    if (req->answerBeforeStop) {
+      std::lock_guard lock(self->waitersMutex);
+      --self->stopAnswersDue;
+      self->stopAnswered.notify_all();
+    }
     if (!req->uploadPath.empty()) {
       std::error_code ignored;
       std::filesystem::remove(req->uploadPath, ignored);  // an upload never handed to a job
@@ -1323,11 +1339,18 @@ Server::~Server() {
   s.catalog.onValidated(nullptr);
   {
     // No connection stays suspended (libmicrohttpd cannot stop with one):
-    // each is answered 503 now.
-    std::lock_guard lock(s.waitersMutex);
+    // each is answered 503 now, and the daemon stops once those answers
+    // are sent (or a client that does not read them has had kStopAnswerWait).
+    std::unique_lock lock(s.waitersMutex);
     s.closing = true;
+    for (const State::Waiter& w : s.waiters) {
+      w.request->answerBeforeStop = true;
+      MHD_resume_connection(w.connection);
+    }
+    s.stopAnswersDue += s.waiters.size();
+    s.waiters.clear();
+    s.stopAnswered.wait_for(lock, kStopAnswerWait, [&] { return s.stopAnswersDue == 0; });
   }
-  s.resumeWaiting([](const State::Waiter&) { return true; });
   if (s.watchdog.joinable()) {
     {
       std::lock_guard lock(s.connectionsMutex);

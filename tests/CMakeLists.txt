@@ -116,6 +116,8 @@ add_test(NAME serve_files
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_files_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_validation
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_validation_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
+add_test(NAME serve_validation_attack
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_validation_attack_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve> ${PROJECT_SOURCE_DIR}/data/bunny.ply)
 add_test(NAME serve_hostile_dags
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_hostile_dag_test.sh $<TARGET_FILE:svodag> $<TARGET_FILE:svodag-serve>
           ${PROJECT_SOURCE_DIR}/tests/corpus/svdag)

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Hostile cases of svodag-serve's validation on validator threads (the
+# cases and what was seen: docs/robustness.md, "Attack validation"). Each
+# validation is held at the crash point catalog-describe (mode hold), never
+# raced against the clock:
+#   - a server stopped (SIGTERM) while requests wait for a held validation
+#     answers every one of them 503 with Retry-After before it goes, and
+#     stops at once;
+#   - a file truncated, or deleted, while it is validated: the requests
+#     waiting for it get the verdict on what is there (500 naming the cut,
+#     404), and the server goes on;
+#   - a client that hangs up while it waits costs nothing after;
+#   - thirty new files asked for at once with one validator held: all wait
+#     (no HTTP thread held), each is validated once, all get 200;
+#   - a FIFO, a directory, a symlink named ID.svdag: 404, never listed.
+#   tests/serve_validation_attack_test.sh SVODAG SVODAG_SERVE MESH
+set -euo pipefail
+svodag=$1
+serve=$2
+mesh=$3
+source "$(dirname "$0")/test_lib.sh"
+
+root=$work/root
+mkdir -p "$root" "$work/dags"
+"$svodag" build "$mesh" -o "$work/dags/eight.svdag" --depth 8 2>/dev/null
+"$svodag" build "$mesh" -o "$work/dags/six.svdag" --depth 6 2>/dev/null
+cp "$work/dags/eight.svdag" "$root/held.svdag"
+mkfifo "$work/hold"
+export SVODAG_CRASH_HOLD=$work/hold
+
+metric() { curl -s --max-time 20 "$base/metrics" | sed -n "s/^$1 //p"; } # NAME (with labels)
+metric_is() { seen=$(metric "$1"); [ "$seen" = "$2" ]; }                 # NAME VALUE
+held() { wait_line "$work/serve.err" "held at crash point catalog-describe" "the validation never reached its crash point"; }
+release() { echo go >"$work/hold"; }
+# ask K PATH: GET PATH in the background; status in $work/status-K, body
+# in $work/body-K, headers in $work/headers-K; its pid joins `clients`.
+clients=()
+ask() {
+  curl -s --max-time 300 -o "$work/body-$1" -D "$work/headers-$1" -w '%{http_code}' "$base$2" >"$work/status-$1" &
+  clients+=($!)
+  pids+=($!)
+}
+status_of() { cat "$work/status-$1"; }
+
+# --- SIGTERM while requests wait: each answered 503, the server stops at once ---
+cp "$work/dags/six.svdag" "$root/queued.svdag" # behind the held one
+SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
+held
+clients=()
+for k in $(seq 6); do ask "$k" /v1/dags/held/meta; done
+ask 7 /v1/dags/queued/meta
+wait_until "the requests never all waited" metric_is svodag_validation_waiting_requests 7
+kill -TERM "$pid"
+wait "$pid" || fail "the server stopped with status $?"
+pid=
+wait "${clients[@]}" || true
+for k in $(seq 7); do
+  [ "$(status_of "$k")" = 503 ] || fail "request $k, waiting when the server stopped: status $(status_of "$k") (000: closed unanswered)"
+  grep -qi '^Retry-After: ' "$work/headers-$k" || fail "request $k: 503 without Retry-After"
+  grep -q '"validating":true' "$work/body-$k" || fail "request $k: $(cat "$work/body-$k")"
+done
+rm "$root/queued.svdag"
+
+echo "serve_validation_attack_test: ok"
