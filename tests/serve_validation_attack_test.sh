@@ -61,4 +61,88 @@ for k in $(seq 7); do
 done
 rm "$root/queued.svdag"
 
+
+# --- a file truncated, grown, renamed or deleted while it is validated --------
+# The validation reads the inode it opened; each waiter gets the verdict on
+# what it read, or 404 once the name is gone, and the server goes on.
+for change in truncate grow rename delete; do
+  cp "$work/dags/eight.svdag" "$root/held.svdag"
+  SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
+  held
+  clients=()
+  ask 1 /v1/dags/held/meta
+  wait_until "the request never waited ($change)" metric_is svodag_validation_waiting_requests 1
+  case $change in
+    truncate) truncate -s $(($(stat -c %s "$root/held.svdag") / 2)) "$root/held.svdag" ;;
+    grow) printf 'tail' >>"$root/held.svdag" ;;
+    rename) mv "$root/held.svdag" "$root/moved.svdag" ;;
+    delete) rm "$root/held.svdag" ;;
+  esac
+  release
+  wait "${clients[@]}" || true
+  case $change in
+    truncate) want=500 says='file is truncated' ;;
+    grow) want=500 says='4 bytes follow the last section' ;;
+    rename | delete) want=404 says='"error":"no DAG held"' ;;
+  esac
+  [ "$(status_of 1)" = $want ] || fail "$change while validated: status $(status_of 1), expected $want: $(cat "$work/body-1")"
+  grep -q "$says" "$work/body-1" || fail "$change while validated: $(cat "$work/body-1")"
+  expect 200 GET /healthz
+  if [ $change = rename ]; then
+    expect 200 GET /v1/dags/moved/meta
+    rm "$root/moved.svdag"
+  fi
+  stop_server
+done
+
+# --- a client that hangs up while it waits ------------------------------------
+cp "$work/dags/eight.svdag" "$root/held.svdag"
+SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
+held
+clients=()
+ask 1 /v1/dags/held
+wait_until "the request never waited" metric_is svodag_validation_waiting_requests 1
+kill "${clients[0]}"
+wait "${clients[0]}" || true
+release
+wait_until "a gone client still counts as waiting" metric_is svodag_validation_waiting_requests 0
+expect 200 GET /v1/dags/held/meta
+stop_server
+
+# --- more new files than validators and HTTP threads ---------------------------
+# held is held on the one validator; thirty new files wait behind it, each
+# request suspended (the two HTTP threads answer meanwhile).
+for k in $(seq 30); do cp "$work/dags/six.svdag" "$root/new$k.svdag"; done
+SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
+held
+clients=()
+for k in $(seq 30); do ask "$k" "/v1/dags/new$k/meta"; done
+wait_until "the thirty never all waited" metric_is svodag_validation_waiting_requests 30
+expect 200 GET /healthz
+[ "$(metric 'svodag_validations{state="queued"}')" = 30 ] || fail "queued: $(metric 'svodag_validations{state="queued"}'), expected 30"
+release
+wait "${clients[@]}" || true
+for k in $(seq 30); do
+  [ "$(status_of "$k")" = 200 ] || fail "new$k: status $(status_of "$k"): $(cat "$work/body-$k")"
+done
+[ "$(metric svodag_validations_started_total)" = 31 ] || fail "validations started: $(metric svodag_validations_started_total), expected 31 (each file once)"
+stop_server
+rm "$root"/new*.svdag
+
+# --- a FIFO, a directory and symlinks named ID.svdag ---------------------------
+mkfifo "$root/fifo.svdag"
+mkdir "$root/dir.svdag"
+ln -s held.svdag "$root/link.svdag"
+ln -s /etc/passwd "$root/outside.svdag"
+start_server --root "$root"
+wait_validated
+[ "$(grep -o '"id":"[^"]*"' "$work/body")" = '"id":"held"' ] || fail "the listing: $(cat "$work/body")"
+grep -q '"validating":\[\]' "$work/body" || fail "the listing: $(cat "$work/body")"
+for id in fifo dir link outside; do
+  expect 404 GET "/v1/dags/$id/meta"
+  grep -q "\"error\":\"no DAG $id\"" "$work/body" || fail "$id: $(cat "$work/body")"
+done
+expect 200 GET /healthz
+stop_server
+
 echo "serve_validation_attack_test: ok"
