@@ -12,6 +12,10 @@
 #   - a client that hangs up while it waits costs nothing after;
 #   - thirty new files asked for at once with one validator held: all wait
 #     (no HTTP thread held), each is validated once, all get 200;
+#   - a client stopped (SIGSTOP) while the answer is due gets every byte;
+#   - ids spelled with percent escapes, ../, too long, a leading dot;
+#   - a build published into the root, its validation held: 503 with
+#     Retry-After and named in the listing until it ends;
 #   - a FIFO, a directory, a symlink named ID.svdag: 404, never listed.
 #   tests/serve_validation_attack_test.sh SVODAG SVODAG_SERVE MESH
 set -euo pipefail
@@ -109,6 +113,34 @@ wait_until "a gone client still counts as waiting" metric_is svodag_validation_w
 expect 200 GET /v1/dags/held/meta
 stop_server
 
+# --- a client that does not read when its validation ends ---------------------
+# Stopped (SIGSTOP) while it waits for the whole file: the server answers
+# everyone else meanwhile, and the client gets every byte once it goes on.
+SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
+held
+clients=()
+ask 1 /v1/dags/held
+wait_until "the request never waited" metric_is svodag_validation_waiting_requests 1
+kill -STOP "${clients[0]}"
+release
+wait_until "the validation never ended" metric_is svodag_validation_waiting_requests 0
+expect 200 GET /v1/dags/held/meta
+expect 200 GET /healthz
+kill -CONT "${clients[0]}"
+wait "${clients[0]}" || true
+[ "$(status_of 1)" = 200 ] || fail "the slow client: status $(status_of 1)"
+cmp -s "$work/body-1" "$root/held.svdag" || fail "the slow client did not get the file's bytes"
+stop_server
+
+# --- ids spelled with escapes --------------------------------------------------
+start_server --root "$root" --validation-wait 300
+expect 200 GET /v1/dags/%68eld/meta # "held", percent-encoded: the same DAG
+grep -q '"id":"held"' "$work/body" || fail "%68eld: $(cat "$work/body")"
+expect 404 GET /v1/dags/..%2Fheld/meta
+expect 400 GET "/v1/dags/$(printf 'x%.0s' $(seq 129))/meta"
+expect 400 GET /v1/dags/.held/meta
+stop_server
+
 # --- more new files than validators and HTTP threads ---------------------------
 # held is held on the one validator; thirty new files wait behind it, each
 # request suspended (the two HTTP threads answer meanwhile).
@@ -128,6 +160,32 @@ done
 [ "$(metric svodag_validations_started_total)" = 31 ] || fail "validations started: $(metric svodag_validations_started_total), expected 31 (each file once)"
 stop_server
 rm "$root"/new*.svdag
+
+# --- a build published into the root, its validation held ---------------------
+# The build's file is validated when it is first asked for: 503 with
+# Retry-After while held, named in the listing, 200 after.
+inputs=$work/inputs
+mkdir -p "$inputs"
+cp "$mesh" "$inputs/scan.ply"
+echo "s3cret" >"$work/token"
+SVODAG_CRASH_AT=catalog-describe:2:hold start_server --root "$root" --inputs "$inputs" \
+  --token-file "$work/token" --validation-wait 0
+wait_validated # held, the first validation
+expect 202 POST /v1/builds -H "Authorization: Bearer s3cret" -H "Content-Type: application/json" -d '{"input": "scan.ply", "depth": 6}'
+build=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
+wait_for "$build" done
+expect 503 GET "/v1/dags/$build/meta"
+[ -n "$(header Retry-After)" ] || fail "the build's DAG: 503 without Retry-After"
+held
+expect 503 GET "/v1/dags/$build/meta"
+expect 200 GET /v1/dags
+grep -q "\"validating\":\[\"$build\"\]" "$work/body" || fail "the listing while the build's DAG is held: $(cat "$work/body")"
+release
+wait_validated
+grep -q "\"id\":\"$build\"" "$work/body" || fail "the build's DAG is not listed: $(cat "$work/body")"
+expect 200 GET "/v1/dags/$build/meta"
+stop_server
+rm "$root/$build.svdag"
 
 # --- a FIFO, a directory and symlinks named ID.svdag ---------------------------
 mkfifo "$root/fifo.svdag"
