@@ -6,9 +6,9 @@
 #   - a server stopped (SIGTERM) while requests wait for a held validation
 #     answers every one of them 503 with Retry-After before it goes, and
 #     stops at once;
-#   - a file truncated, or deleted, while it is validated: the requests
-#     waiting for it get the verdict on what is there (500 naming the cut,
-#     404), and the server goes on;
+#   - a file truncated, grown, renamed or deleted while it is validated: the
+#     request waiting for it gets the verdict on what is there (500 naming
+#     the cut or the tail, 404), and the server goes on;
 #   - a client that hangs up while it waits costs nothing after;
 #   - thirty new files asked for at once with one validator held: all wait
 #     (no HTTP thread held), each is validated once, all get 200;
