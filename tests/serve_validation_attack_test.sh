@@ -32,10 +32,6 @@ cp "$work/dags/eight.svdag" "$root/held.svdag"
 mkfifo "$work/hold"
 export SVODAG_CRASH_HOLD=$work/hold
 
-metric() { curl -s --max-time 20 "$base/metrics" | sed -n "s/^$1 //p"; } # NAME (with labels)
-metric_is() { seen=$(metric "$1"); [ "$seen" = "$2" ]; }                 # NAME VALUE
-held() { wait_line "$work/serve.err" "held at crash point catalog-describe" "the validation never reached its crash point"; }
-release() { echo go >"$work/hold"; }
 # ask K PATH: GET PATH in the background; status in $work/status-K, body
 # in $work/body-K, headers in $work/headers-K; its pid joins `clients`.
 clients=()
@@ -49,7 +45,7 @@ status_of() { cat "$work/status-$1"; }
 # --- SIGTERM while requests wait: each answered 503, the server stops at once ---
 cp "$work/dags/six.svdag" "$root/queued.svdag" # behind the held one
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
-held
+validation_held
 clients=()
 for k in $(seq 6); do ask "$k" /v1/dags/held/meta; done
 ask 7 /v1/dags/queued/meta
@@ -65,14 +61,13 @@ for k in $(seq 7); do
 done
 rm "$root/queued.svdag"
 
-
 # --- a file truncated, grown, renamed or deleted while it is validated --------
 # The validation reads the inode it opened; each waiter gets the verdict on
 # what it read, or 404 once the name is gone, and the server goes on.
 for change in truncate grow rename delete; do
   cp "$work/dags/eight.svdag" "$root/held.svdag"
   SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
-  held
+  validation_held
   clients=()
   ask 1 /v1/dags/held/meta
   wait_until "the request never waited ($change)" metric_is svodag_validation_waiting_requests 1
@@ -82,7 +77,7 @@ for change in truncate grow rename delete; do
     rename) mv "$root/held.svdag" "$root/moved.svdag" ;;
     delete) rm "$root/held.svdag" ;;
   esac
-  release
+  release_validation
   wait "${clients[@]}" || true
   case $change in
     truncate) want=500 says='file is truncated' ;;
@@ -102,13 +97,13 @@ done
 # --- a client that hangs up while it waits ------------------------------------
 cp "$work/dags/eight.svdag" "$root/held.svdag"
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
-held
+validation_held
 clients=()
 ask 1 /v1/dags/held
 wait_until "the request never waited" metric_is svodag_validation_waiting_requests 1
 kill "${clients[0]}"
 wait "${clients[0]}" || true
-release
+release_validation
 wait_until "a gone client still counts as waiting" metric_is svodag_validation_waiting_requests 0
 expect 200 GET /v1/dags/held/meta
 stop_server
@@ -117,12 +112,12 @@ stop_server
 # Stopped (SIGSTOP) while it waits for the whole file: the server answers
 # everyone else meanwhile, and the client gets every byte once it goes on.
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300
-held
+validation_held
 clients=()
 ask 1 /v1/dags/held
 wait_until "the request never waited" metric_is svodag_validation_waiting_requests 1
 kill -STOP "${clients[0]}"
-release
+release_validation
 wait_until "the validation never ended" metric_is svodag_validation_waiting_requests 0
 expect 200 GET /v1/dags/held/meta
 expect 200 GET /healthz
@@ -146,13 +141,13 @@ stop_server
 # request suspended (the two HTTP threads answer meanwhile).
 for k in $(seq 30); do cp "$work/dags/six.svdag" "$root/new$k.svdag"; done
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
-held
+validation_held
 clients=()
 for k in $(seq 30); do ask "$k" "/v1/dags/new$k/meta"; done
 wait_until "the thirty never all waited" metric_is svodag_validation_waiting_requests 30
 expect 200 GET /healthz
 [ "$(metric 'svodag_validations{state="queued"}')" = 30 ] || fail "queued: $(metric 'svodag_validations{state="queued"}'), expected 30"
-release
+release_validation
 wait "${clients[@]}" || true
 for k in $(seq 30); do
   [ "$(status_of "$k")" = 200 ] || fail "new$k: status $(status_of "$k"): $(cat "$work/body-$k")"
@@ -176,11 +171,11 @@ build=$(sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p' "$work/body")
 wait_for "$build" done
 expect 503 GET "/v1/dags/$build/meta"
 [ -n "$(header Retry-After)" ] || fail "the build's DAG: 503 without Retry-After"
-held
+validation_held
 expect 503 GET "/v1/dags/$build/meta"
 expect 200 GET /v1/dags
 grep -q "\"validating\":\[\"$build\"\]" "$work/body" || fail "the listing while the build's DAG is held: $(cat "$work/body")"
-release
+release_validation
 wait_validated
 grep -q "\"id\":\"$build\"" "$work/body" || fail "the build's DAG is not listed: $(cat "$work/body")"
 expect 200 GET "/v1/dags/$build/meta"

@@ -30,17 +30,12 @@ cp "$work/dags/six.svdag" "$work/dags/other.svdag"
 mkfifo "$work/hold"
 export SVODAG_CRASH_HOLD=$work/hold
 
-metric() { curl -s --max-time 20 "$base/metrics" | sed -n "s/^$1 //p"; } # NAME (with labels)
-metric_is() { seen=$(metric "$1"); [ "$seen" = "$2" ]; }                 # NAME VALUE
-held() { wait_line "$work/serve.err" "held at crash point catalog-describe" "the validation never reached its crash point"; }
-release() { echo go >"$work/hold"; }
-
 # --- requests wait for the one validation, holding no HTTP thread --------------
 # Two validators: the first validation (held's, the only file at start) is
 # held, the second validator takes the files that come after.
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --threads 2 \
   --validation-threads 2 --validation-wait 300
-held
+validation_held
 clients=()
 for k in $(seq 12); do
   curl -s --max-time 300 -o "$work/meta-$k" -w '%{http_code}' "$base/v1/dags/held/meta" >"$work/status-$k" &
@@ -59,7 +54,7 @@ grep -q '"id":"held"' "$work/body" && fail "the listing names held before it is 
 # One validation of held however many asked (and one of other).
 [ "$(metric svodag_validations_started_total)" = 2 ] || fail "validations started: $(metric svodag_validations_started_total), expected 2"
 for k in $(seq 12); do [ ! -s "$work/status-$k" ] || fail "request $k was answered while held: $(cat "$work/status-$k")"; done
-release
+release_validation
 wait "${clients[@]}"
 expect 200 GET /v1/dags/held/meta
 for k in $(seq 12); do
@@ -73,7 +68,7 @@ stop_server
 # --- past the wait: 503, Retry-After, and why --------------------------------
 # One validator: held (first in order) is held, other waits behind it.
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 1
-held
+validation_held
 for path in /v1/dags/held /v1/dags/held/meta "/v1/dags/held/preview.png?width=8&height=8"; do
   expect 503 GET "$path"
   [ -n "$(header Retry-After)" ] || fail "GET $path: 503 without Retry-After"
@@ -93,7 +88,7 @@ for version in six seven six seven; do
   [ "$(metric 'svodag_validations{state="queued"}')" = 2 ] || fail "queued: $(metric 'svodag_validations{state="queued"}'), expected held once and other"
 done
 [ "$(metric svodag_validations_started_total)" = 1 ] || fail "validations started while held: $(metric svodag_validations_started_total)"
-release
+release_validation
 wait_validated
 [ "$(metric svodag_validations_started_total)" = 3 ] || fail "validations started: $(metric svodag_validations_started_total), expected held, other and held's last version"
 expect 200 GET /v1/dags/held/meta
@@ -102,6 +97,6 @@ grep -q '"depth":7' "$work/body" || fail "held is not its last version: $(head -
 # --- a server stops at once with a validation held -----------------------------
 stop_server
 SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root"
-held
+validation_held
 stop_server # returns: the held validator is not waited for
 echo "serve_validation_test: ok"

@@ -161,6 +161,16 @@ no_validation_pending() { # the listing (in $work/body) names no DAG being valid
 # in $work/body. A server validates the DAGs it finds at start, and any new
 # or changed one, in the background; the listing never waits for them.
 wait_validated() { wait_until "the server never validated the DAGs of its root" no_validation_pending; }
+# metric NAME: the value /metrics gives NAME (with its labels); metric_is
+# NAME VALUE: whether it is VALUE (for wait_until; $seen says what it was).
+metric() { curl -s --max-time 20 "$base/metrics" | sed -n "s/^$1 //p"; }
+metric_is() { seen=$(metric "$1"); [ "$seen" = "$2" ]; }
+# A validation held at SVODAG_CRASH_AT=catalog-describe:N:hold, the test
+# having made the FIFO $work/hold and exported SVODAG_CRASH_HOLD=$work/hold:
+# validation_held waits until the server says it is held there,
+# release_validation lets it go on.
+validation_held() { wait_line "$work/serve.err" "held at crash point catalog-describe" "the validation never reached its crash point"; }
+release_validation() { echo go >"$work/hold"; }
 has_child() { # [WAITED_PID]: the server's first child in $child
   child=$(cat /proc/"$pid"/task/*/children 2>/dev/null | tr -s ' ' '\n' | grep . | head -1 || true)
   [ -n "$child" ] && return 0
