@@ -43,21 +43,27 @@ ask() {
 status_of() { cat "$work/status-$1"; }
 
 # --- SIGTERM while requests wait: each answered 503, the server stops at once ---
+# Six rounds: without the wait for the answers, libmicrohttpd's stop won the
+# race to the resumed connections about one stop in two (one round: the
+# test failed 5 runs in 10).
 cp "$work/dags/six.svdag" "$root/queued.svdag" # behind the held one
-SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
-validation_held
-clients=()
-for k in $(seq 6); do ask "$k" /v1/dags/held/meta; done
-ask 7 /v1/dags/queued/meta
-wait_until "the requests never all waited" metric_is svodag_validation_waiting_requests 7
-kill -TERM "$pid"
-wait "$pid" || fail "the server stopped with status $?"
-pid=
-wait "${clients[@]}" || true
-for k in $(seq 7); do
-  [ "$(status_of "$k")" = 503 ] || fail "request $k, waiting when the server stopped: status $(status_of "$k") (000: closed unanswered)"
-  grep -qi '^Retry-After: ' "$work/headers-$k" || fail "request $k: 503 without Retry-After"
-  grep -q '"validating":true' "$work/body-$k" || fail "request $k: $(cat "$work/body-$k")"
+for round in $(seq 6); do
+  SVODAG_CRASH_AT=catalog-describe:1:hold start_server --root "$root" --validation-wait 300 --threads 2
+  validation_held
+  clients=()
+  for k in $(seq 6); do ask "$k" /v1/dags/held/meta; done
+  ask 7 /v1/dags/queued/meta
+  wait_until "the requests never all waited" metric_is svodag_validation_waiting_requests 7
+  kill -TERM "$pid"
+  wait "$pid" || fail "the server stopped with status $?"
+  pid=
+  wait "${clients[@]}" || true
+  pids=() # all ended
+  for k in $(seq 7); do
+    [ "$(status_of "$k")" = 503 ] || fail "round $round, request $k, waiting when the server stopped: status $(status_of "$k") (000: closed unanswered)"
+    grep -qi '^Retry-After: ' "$work/headers-$k" || fail "request $k: 503 without Retry-After"
+    grep -q '"validating":true' "$work/body-$k" || fail "request $k: $(cat "$work/body-$k")"
+  done
 done
 rm "$root/queued.svdag"
 
