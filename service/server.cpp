@@ -90,7 +90,7 @@ struct Request {
   // it, or with the verdict on the file it asked for (Catalog::find).
   std::optional<std::chrono::steady_clock::time_point> waitUntil;
   std::optional<FileIdentity> askedFor;
-  bool resumedAtClose = false;  // waiting when the server stopped: it waits for this answer
+  bool answerBeforeStop = false;  // resumed as the server stops: it waits for this answer
   ~Request() {
     if (uploadFd >= 0) ::close(uploadFd);
     if (arriving) --*arriving;
@@ -132,6 +132,11 @@ size_t unescape(void*, struct MHD_Connection*, char* s) { return http::percentDe
 
 // Ranges up to this size are read and sent from memory.
 constexpr uint64_t kSmallBody = 256 * 1024;
+
+// How long a stopping server waits for its 503s to the requests that waited
+// for a validation to be sent: they are small (in the socket's buffer at
+// once); only a client that never reads is not waited for past this.
+constexpr auto kStopAnswerWait = std::chrono::seconds(5);
 
 // Error texts can quote bytes of a mesh: never let them break the JSON.
 std::string dumpJson(const Json& j) {
@@ -261,9 +266,11 @@ struct Server::State {
   };
   std::mutex waitersMutex;
   std::vector<Waiter> waiters;
-  bool closing = false;      // the server stops: no request waits any more
-  int answeringAtClose = 0;  // requests resumed then, not yet answered
-  std::condition_variable answeredAtClose;
+  bool closing = false;  // the server stops: no request waits any more
+  // Requests resumed as the server stops whose 503 is not sent yet
+  // (libmicrohttpd's stop closes a connection with its answer unsent).
+  size_t stopAnswersDue = 0;
+  std::condition_variable stopAnswered;
 
   State(ServerConfig c, Catalog& cat, JobRunner& j)
       : config(std::move(c)), catalog(cat), jobs(j), viewer(config.webDirectory) {}
@@ -1310,10 +1317,10 @@ struct Server::State {
     auto* req = static_cast<Request*>(*context);
     if (!req) return;
     self->completed(*req, how);
-    if (req->resumedAtClose) {
+    if (req->answerBeforeStop) {
       std::lock_guard lock(self->waitersMutex);
-      --self->answeringAtClose;
-      self->answeredAtClose.notify_all();
+      --self->stopAnswersDue;
+      self->stopAnswered.notify_all();
     }
     if (!req->uploadPath.empty()) {
       std::error_code ignored;
@@ -1332,18 +1339,17 @@ Server::~Server() {
   s.catalog.onValidated(nullptr);
   {
     // No connection stays suspended (libmicrohttpd cannot stop with one):
-    // each is answered 503 before the daemon stops. Bounded: a client that
-    // reads nothing must not hold the stop.
+    // each is answered 503 now, and the daemon stops once those answers
+    // are sent (or a client that does not read them has had kStopAnswerWait).
     std::unique_lock lock(s.waitersMutex);
     s.closing = true;
     for (const State::Waiter& w : s.waiters) {
-      w.request->resumedAtClose = true;  // suspended: no libmicrohttpd thread touches it
+      w.request->answerBeforeStop = true;
       MHD_resume_connection(w.connection);
     }
-    s.answeringAtClose = int(s.waiters.size());
+    s.stopAnswersDue += s.waiters.size();
     s.waiters.clear();
-    s.answeredAtClose.wait_for(lock, std::chrono::seconds(5),
-                               [&] { return s.answeringAtClose <= 0; });
+    s.stopAnswered.wait_for(lock, kStopAnswerWait, [&] { return s.stopAnswersDue == 0; });
   }
   if (s.watchdog.joinable()) {
     {
