@@ -78,6 +78,7 @@ svodag_fuzzer(svdag_fuzzer ${fuzz_binary}
     ${PROJECT_SOURCE_DIR}/core/crash_point.cpp
     ${PROJECT_SOURCE_DIR}/core/error.cpp
     ${PROJECT_SOURCE_DIR}/core/dag.cpp
+    ${PROJECT_SOURCE_DIR}/core/machine_memory.cpp
     ${PROJECT_SOURCE_DIR}/core/symmetry.cpp
     ${PROJECT_SOURCE_DIR}/core/voxel_set.cpp
   LIBS ${XXHASH_LIBRARY})
