@@ -88,7 +88,7 @@ int runInfo(const std::string& path, bool expand) {
       c.symmetryGroup ? countCompactLevels(c.compactLevels) : std::vector<CompactLevelCounts>{};
   const std::vector<uint64_t> plainNodes =
       !c.symmetryGroup || expand ? dagNodesPerLevel(c.dag) : std::vector<uint64_t>{};
-  file.throwIfLevelsChanged();
+  file.throwIfContentChanged();
   std::printf("file        %s\n", path.c_str());
   std::printf("bytes       %llu\n", static_cast<unsigned long long>(c.fileBytes));
   if (c.symmetryGroup)

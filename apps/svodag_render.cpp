@@ -58,7 +58,7 @@ int runRender(const std::string& in, const std::string& out, Scene defaults, boo
                  static_cast<unsigned long long>(tracer->bytes()));
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
-  file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
+  file.throwIfContentChanged();  // cut short or rewritten while traced: the picture is void
   writeImage(image, out);
   // Only the effects the scene lists are traced; the counts show it.
   std::fprintf(
@@ -126,7 +126,7 @@ int runPreview(const PreviewCommand& c) {
   scene.lodPixels = 1;
   RenderStats stats;
   const Image image = render(*tracer, file.contents().transform, scene, &stats);
-  file.throwIfChanged();  // cut short or rewritten while it was traced: the picture is void
+  file.throwIfContentChanged();  // cut short or rewritten while traced: the picture is void
   writeImage(image, c.out);
   std::printf("rays %llu steps %llu\n", static_cast<unsigned long long>(stats.rays()),
               static_cast<unsigned long long>(stats.steps));

@@ -24,15 +24,14 @@ namespace {
 
 int runStats(const std::string& path, bool json, uint64_t memoryLimit,
              const std::string& colourReference) {
-  const SvdagFile file = SvdagFile::open(path);
+  // A copy: the stats walk the plain DAG without bounds on its references.
+  const SvdagFile file = SvdagFile::read(path);
   DagStats stats = computeStats(file.contents(), path,
                                 std::filesystem::temp_directory_path().string(), memoryLimit);
   if (!colourReference.empty()) {
-    const SvdagFile reference = SvdagFile::open(colourReference);
+    const SvdagFile reference = SvdagFile::read(colourReference);
     stats.colour = colourStats(file.contents(), &reference.contents(), colourReference);
-    reference.throwIfChanged();
   }
-  file.throwIfChanged();
   std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
   return 0;
 }
@@ -40,8 +39,9 @@ int runStats(const std::string& path, bool json, uint64_t memoryLimit,
 int runExportVdb(const std::string& in, const std::string& out, VdbGridType type,
                  uint64_t memoryLimit, bool force, bool withColour) {
   refuseToReplace(out, force);
-  // A compact file's voxels come from its levels in place, never from its plain DAG.
-  const SvdagFile file = SvdagFile::open(in, false);
+  // A compact file's voxels come from its levels, never from its plain DAG;
+  // from a copy: a plain DAG's decoding does not bound its references.
+  const SvdagFile file = SvdagFile::read(in, false);
   const SvdagContents& c = file.contents();
   const bool compact = !c.compactLevels.empty();
   const TreeCounts counts =
@@ -51,14 +51,12 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
       in, "export",
       exportVdbBytes(counts, c.dag.depth, type, coloured ? c.colour->cellCount(c.dag.depth) : 0),
       memoryLimit);
-  // A file rewritten in place since it was validated stops the walk there; throwIfChanged says so.
   uint64_t nodes = 0;
   for (uint64_t n : counts.svoNodesPerLevel) nodes += n;
   const VoxelSet voxels =
       compact ? decodeCompactDag(c.dag.depth, c.compactLevels, nodes) : decodeDag(c.dag);
   const std::vector<Srgb8> colours =
       coloured ? c.colour->levelColours(c.dag.depth) : std::vector<Srgb8>{};
-  file.throwIfChanged();
   exportVdb(voxels, file.contents().transform, out, "svodag", type, colours);
   return 0;
 }

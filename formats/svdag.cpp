@@ -262,6 +262,9 @@ SvdagContents parseSvdag(std::span<const uint8_t> bytes, const std::string& name
   out.metadataJson = prefix.checkMetadata(sections[size_t(prefix.metadataEntry())]);
   for (int l = 0; l < prefix.levelCount(); ++l)
     out.levelChecksums.push_back(prefix.entry(prefix.levelEntry(l)).checksum);
+  out.sections = sections;
+  for (int i = 0; i < prefix.sectionCount(); ++i)
+    out.sectionChecksums.push_back(prefix.entry(i).checksum);
   out.fileBytes = bytes.size();
   out.headerChecksum = prefix.header().headerChecksum;
   return out;
@@ -277,16 +280,40 @@ SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
   return openDescriptor(fd, path, expandCompact);
 }
 
-void SvdagFile::throwIfLevelsChanged() const {
+SvdagFile SvdagFile::read(const std::string& path, bool expandCompact) {
+  struct stat st {};
+  const int fd = openRegularFile(path, st);
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  SvdagFile file;
+  file.path_ = path;
+  file.copyBytes_ = uint64_t(st.st_size);
+  file.copy_.assign(size_t((file.copyBytes_ + 7) / 8) + 1, 0);  // never empty: bytes() picks it
+  uint8_t* out = reinterpret_cast<uint8_t*>(file.copy_.data());
+  for (uint64_t done = 0; done < file.copyBytes_;) {
+    const ssize_t n = ::pread(fd, out + done, size_t(file.copyBytes_ - done), off_t(done));
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) throwIoError(path, "cannot read", errno);
+    if (n == 0) throw Error(ErrorKind::Io, fileChangedMessage(path));  // cut short while read
+    done += uint64_t(n);
+  }
+  // Rewritten while it was copied: the copy may be of two versions.
+  struct stat after {};
+  if (::fstat(fd, &after) != 0 || after.st_size != st.st_size ||
+      after.st_mtim.tv_sec != st.st_mtim.tv_sec || after.st_mtim.tv_nsec != st.st_mtim.tv_nsec)
+    throw Error(ErrorKind::Io, fileChangedMessage(path));
+  file.contents_ = parseSvdag(file.bytes(), path, expandCompact);
+  crashPoint("svdag-validated");
+  return file;
+}
+
+void SvdagFile::throwIfContentChanged() const {
   throwIfChanged();
   const SvdagContents& c = contents_;
-  std::vector<std::span<const uint8_t>> levels = c.compactLevels;
-  if (!c.symmetryGroup) {  // a compact file's dag, when expanded, is in memory
-    for (const std::span<const uint32_t> words : c.dag.interior) levels.push_back(asBytes(words));
-    levels.push_back(asBytes(c.dag.leaves));
-  }
-  for (size_t l = 0; l < levels.size(); ++l)
-    if (checksum(levels[l]) != c.levelChecksums[l])
+  for (size_t i = 0; i < c.sections.size(); ++i)
+    if (checksum(c.sections[i]) != c.sectionChecksums[i])
       throw Error(ErrorKind::Io, fileChangedMessage(path_));
 }
 
@@ -316,6 +343,8 @@ SvdagFile::SvdagFile(SvdagFile&& other) noexcept { *this = std::move(other); }
 SvdagFile& SvdagFile::operator=(SvdagFile&& other) noexcept {
   std::swap(path_, other.path_);
   std::swap(mapping_, other.mapping_);
+  std::swap(copy_, other.copy_);
+  std::swap(copyBytes_, other.copyBytes_);
   std::swap(contents_, other.contents_);
   return *this;
 }

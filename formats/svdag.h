@@ -26,6 +26,10 @@ struct SvdagContents {
   uint64_t voxelCount = 0;
   std::string metadataJson;
   std::vector<uint64_t> levelChecksums;  // XXH3-64 of each level section, root first
+  // Every section as validated, in the table's order, with its XXH3-64: what
+  // SvdagFile::throwIfContentChanged hashes again.
+  std::vector<std::span<const uint8_t>> sections;
+  std::vector<uint64_t> sectionChecksums;
   uint64_t fileBytes = 0;
   // XXH3-64 of the header, which holds the table's checksum, which holds
   // every section's: the identity of the whole file's content.
@@ -77,6 +81,12 @@ std::shared_ptr<const ColourAttribute> parseColour(
 class SvdagFile {
  public:
   static SvdagFile open(const std::string& path, bool expandCompact = true);
+  // open, from a private copy of the file read into memory, not a mapping:
+  // for readers that walk the plain DAG without bounds on its references
+  // (stats, export --vdb), which a rewrite in place after the validation
+  // would lead out of their arrays. What they read is what was validated,
+  // whatever happens to the file; the copy costs the file's size.
+  static SvdagFile read(const std::string& path, bool expandCompact = true);
   // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
   // bytes validated are those of the inode the caller opened, whatever
   // happens to its path; `name` names it in errors.
@@ -89,22 +99,28 @@ class SvdagFile {
   const SvdagContents& contents() const { return contents_; }
   const std::string& path() const { return path_; }
   // The file's bytes (the mapping): offsets of the views in contents().
-  std::span<const uint8_t> bytes() const { return {mapping_.data(), size_t(mapping_.size())}; }
+  std::span<const uint8_t> bytes() const {
+    if (!copy_.empty()) return {reinterpret_cast<const uint8_t*>(copy_.data()), size_t(copyBytes_)};
+    return {mapping_.data(), size_t(mapping_.size())};
+  }
   // Error(Io) when the file was cut short or rewritten since it was opened:
   // what was read from it since then is not to be trusted (FileMapping).
   void throwIfChanged() const { mapping_.throwIfChanged(); }
-  // throwIfChanged, then the level sections hashed again against the
-  // checksums validated: a rewrite in place that kept the file's size and
+  // throwIfChanged, then every section hashed again against the checksum
+  // validated: a rewrite in place that kept the file's size and
   // modification time (`touch -r`, a timestamp coarser than the rewrite,
   // `rsync --inplace --times` from a source of the same size and time),
-  // which throwIfChanged cannot see. For a
-  // reader that prints what it counted in the mapped levels (svodag info).
-  void throwIfLevelsChanged() const;
+  // which throwIfChanged cannot see. For a reader that writes what it read
+  // from the mapped sections (info, stats, export, render): one XXH3 pass
+  // over the file, about 20 ms for 200 MB.
+  void throwIfContentChanged() const;
 
  private:
   SvdagFile() = default;
   std::string path_;
   FileMapping mapping_;
+  std::vector<uint64_t> copy_;  // read()'s bytes (8-byte aligned, as sections are read)
+  uint64_t copyBytes_ = 0;
   SvdagContents contents_;
 };
 

@@ -46,23 +46,33 @@ PY
   [ "$(exit_of env SVODAG_CRASH_AT=svdag-expand-compact:1 "$svodag" info --expand "$work/c$symmetry.svdag")" -eq 137 ] ||
     fail "info --expand $symmetry did not expand"
 done
-# info_of_changed FILE WHAT COMMAND...: info of FILE held after its
-# validation, before it walks the levels, while COMMAND changes the file:
-# an I/O error (exit 5) naming it, and nothing printed.
-info_of_changed() {
-  local file=$1 what=$2 rc=0
-  shift 2
-  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" info "$file" >"$work/changed.out" 2>"$work/changed.err" &
+# read_of_changed FILE WHAT OUTPUT ARGS CHANGE...: `svodag ARGS` (ARGS
+# split at spaces) held after FILE's validation, before it reads the
+# sections, while CHANGE... changes FILE: an I/O error (exit 5) naming it,
+# nothing printed, and OUTPUT ("-": none) not written.
+read_of_changed() {
+  local file=$1 what=$2 output=$3 args=$4 rc=0
+  shift 4
+  [ "$output" = - ] || rm -f "$output"
+  # shellcheck disable=SC2086 # ARGS is split on purpose
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" $args >"$work/changed.out" 2>"$work/changed.err" &
   pid=$!
   wait_stopped "$pid"
   "$@"
   kill -CONT "$pid"
   wait "$pid" || rc=$?
   pid=
-  [ "$rc" = 5 ] || fail "info of a file $what exited $rc: $(cat "$work/changed.out" "$work/changed.err")"
+  [ "$rc" = 5 ] || fail "svodag $args of a file $what exited $rc: $(cat "$work/changed.out" "$work/changed.err")"
   grep -q "$(basename "$file"): the file changed or shrank while being read" "$work/changed.err" ||
-    fail "info of a file $what: $(cat "$work/changed.err")"
-  [ ! -s "$work/changed.out" ] || fail "info printed from a file $what: $(cat "$work/changed.out")"
+    fail "svodag $args of a file $what: $(cat "$work/changed.err")"
+  [ ! -s "$work/changed.out" ] || fail "svodag $args printed from a file $what: $(cat "$work/changed.out")"
+  [ "$output" = - ] || [ ! -e "$output" ] || fail "svodag $args wrote $output from a file $what"
+}
+# info_of_changed FILE WHAT CHANGE...: read_of_changed of `info FILE`.
+info_of_changed() {
+  local file=$1 what=$2
+  shift 2
+  read_of_changed "$file" "$what" - "info $file" "$@"
 }
 # A compact file cut short in place: no counts of the new bytes.
 cp "$work/c48.svdag" "$work/cut.svdag"
@@ -106,6 +116,42 @@ rewrite_keeping_time() {
 for kind in c48 plain; do
   cp "$work/$kind.svdag" "$work/same.svdag"
   info_of_changed "$work/same.svdag" "($kind) rewritten with its time kept" rewrite_keeping_time "$work/same.svdag"
+done
+# render traces the mapped levels in place: the same, no picture. stats
+# and export --vdb walk the plain DAG without bounds on its references
+# (main's stats of a plain file rewritten so: SIGSEGV), so they read a
+# private copy: the file rewritten after its validation changes nothing
+# in what they write.
+for kind in c48 plain; do
+  cp "$work/$kind.svdag" "$work/same.svdag"
+  read_of_changed "$work/same.svdag" "($kind) rewritten with its time kept" "$work/same.png" \
+    "render $work/same.svdag -o $work/same.png" rewrite_keeping_time "$work/same.svdag"
+  for command in stats export; do
+    cp "$work/$kind.svdag" "$work/same.svdag"
+    rm -f "$work/same.vdb"
+    args=(stats "$work/same.svdag" --json)
+    [ "$command" = stats ] || args=(export --vdb "$work/same.svdag" "$work/same.vdb")
+    "$svodag" "${args[@]}" >"$work/$command-before.out"
+    [ "$command" = stats ] || mv "$work/same.vdb" "$work/before.vdb"
+    SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" "${args[@]}" >"$work/$command-after.out" 2>"$work/copy.err" &
+    pid=$!
+    wait_stopped "$pid"
+    rewrite_keeping_time "$work/same.svdag"
+    kill -CONT "$pid"
+    rc=0
+    wait "$pid" || rc=$?
+    pid=
+    [ "$rc" = 0 ] || fail "$command of a file ($kind) rewritten after its validation exited $rc: $(cat "$work/copy.err")"
+    cmp "$work/$command-before.out" "$work/$command-after.out" ||
+      fail "$command of a file ($kind) rewritten after its validation: not what the validated bytes give"
+  done
+  # The grids compared through import (a .vdb holds a random UUID): under one name
+  rm -f "$work/back-after.svdag" "$work/back-before.svdag"
+  "$svodag" import --vdb "$work/same.vdb" -o "$work/back-after.svdag" 2>/dev/null
+  mv "$work/before.vdb" "$work/same.vdb"
+  "$svodag" import --vdb "$work/same.vdb" -o "$work/back-before.svdag" 2>/dev/null
+  cmp "$work/back-after.svdag" "$work/back-before.svdag" ||
+    fail "export --vdb of a file ($kind) rewritten after its validation: not the validated voxels"
 done
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
