@@ -1,6 +1,7 @@
 // svodag-vdb: svodag's commands that use OpenVDB (stats, export --vdb,
 // import --vdb). svodag runs it in its own place for them, with the same
 // arguments (apps/commands.h), so that only these commands load OpenVDB.
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -22,14 +23,24 @@ using namespace svodag;
 
 namespace {
 
+// SvdagFile::read of `path`, refused before the copy where the file alone
+// passes the memory limit (what `task` needs beyond it is checked after).
+SvdagFile readWithin(const std::string& path, const std::string& task, uint64_t memoryLimit,
+                     bool expandCompact) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode))
+    checkExpansionFits(path, task + " (a copy of the file)", uint64_t(st.st_size), memoryLimit);
+  return SvdagFile::read(path, expandCompact);
+}
+
 int runStats(const std::string& path, bool json, uint64_t memoryLimit,
              const std::string& colourReference) {
   // A copy: the stats walk the plain DAG without bounds on its references.
-  const SvdagFile file = SvdagFile::read(path);
+  const SvdagFile file = readWithin(path, "stats", memoryLimit, true);
   DagStats stats = computeStats(file.contents(), path,
                                 std::filesystem::temp_directory_path().string(), memoryLimit);
   if (!colourReference.empty()) {
-    const SvdagFile reference = SvdagFile::read(colourReference);
+    const SvdagFile reference = readWithin(colourReference, "stats", memoryLimit, true);
     stats.colour = colourStats(file.contents(), &reference.contents(), colourReference);
   }
   std::cout << (json ? statsJson(stats) + "\n" : statsTable(stats));
@@ -41,7 +52,7 @@ int runExportVdb(const std::string& in, const std::string& out, VdbGridType type
   refuseToReplace(out, force);
   // A compact file's voxels come from its levels, never from its plain DAG;
   // from a copy: a plain DAG's decoding does not bound its references.
-  const SvdagFile file = SvdagFile::read(in, false);
+  const SvdagFile file = readWithin(in, "export", memoryLimit, false);
   const SvdagContents& c = file.contents();
   const bool compact = !c.compactLevels.empty();
   const TreeCounts counts =

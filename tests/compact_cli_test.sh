@@ -117,6 +117,16 @@ for kind in c48 plain; do
   cp "$work/$kind.svdag" "$work/same.svdag"
   info_of_changed "$work/same.svdag" "($kind) rewritten with its time kept" rewrite_keeping_time "$work/same.svdag"
 done
+# The copy is refused before it is made where the file alone passes --memory.
+for command in stats export; do
+  args=(stats "$work/c48.svdag" --memory 20K)
+  [ "$command" = stats ] || args=(export --vdb "$work/c48.svdag" "$work/small.vdb" --memory 20K)
+  rc=0
+  "$svodag" "${args[@]}" >/dev/null 2>"$work/small.err" || rc=$?
+  [ "$rc" = 2 ] || fail "$command past --memory exited $rc"
+  grep -q "c48.svdag: $command (a copy of the file) would need about" "$work/small.err" ||
+    fail "$command past --memory: $(cat "$work/small.err")"
+done
 # render traces the mapped levels in place: the same, no picture. stats
 # and export --vdb walk the plain DAG without bounds on its references
 # (main's stats of a plain file rewritten so: SIGSEGV), so they read a
