@@ -122,7 +122,9 @@ int runInfo(const std::string& path, bool expand) {
 }
 
 int runVerify(const std::string& path) {
-  const SvdagFile file = SvdagFile::open(path);  // structure, checksums, references
+  // structure, checksums, references; from a copy: the minimality check walks
+  // the plain DAG without bounds on its references (SvdagFile::read)
+  const SvdagFile file = SvdagFile::read(path);
   const std::string fault = findMinimalityFault(file.contents().dag);
   if (!fault.empty())
     throw Error(ErrorKind::Format, path + ": not a minimal canonical DAG: " + fault);
@@ -148,7 +150,9 @@ int runVerify(const std::string& path) {
 // depend on the levels' encoding (docs/format.md, section 16).
 void writeEncoded(const std::string& in, const std::string& out, const std::string& encoding,
                   int symmetry) {
-  const SvdagFile file = SvdagFile::open(in);
+  // A copy: the writers walk the plain DAG without bounds on its references,
+  // and what they write is the validated file's, whatever happens to it.
+  const SvdagFile file = SvdagFile::read(in);
   const SvdagContents& c = file.contents();
   WriteOptions options;
   if (c.colour) {

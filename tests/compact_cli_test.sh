@@ -163,6 +163,35 @@ for kind in c48 plain; do
   cmp "$work/back-after.svdag" "$work/back-before.svdag" ||
     fail "export --vdb of a file ($kind) rewritten after its validation: not the validated voxels"
 done
+# verify and convert walk the plain DAG without bounds on its references
+# too (main's verify and convert of a plain file rewritten so: SIGSEGV):
+# from a private copy, the file rewritten after its validation changes
+# nothing in what they print or write.
+for kind in c48 plain; do
+  for command in verify convert; do
+    encoding=compact
+    [ "$kind" = plain ] || encoding=plain
+    cp "$work/$kind.svdag" "$work/same.svdag"
+    rm -f "$work/conv.svdag" "$work/conv-before.svdag"
+    args=(verify "$work/same.svdag")
+    [ "$command" = verify ] || args=(convert "$work/same.svdag" -o "$work/conv.svdag" --encoding $encoding)
+    "$svodag" "${args[@]}" >"$work/$command-before.out"
+    [ "$command" = verify ] || mv "$work/conv.svdag" "$work/conv-before.svdag"
+    SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" "${args[@]}" >"$work/$command-after.out" 2>"$work/copy.err" &
+    pid=$!
+    wait_stopped "$pid"
+    rewrite_keeping_time "$work/same.svdag"
+    kill -CONT "$pid"
+    rc=0
+    wait "$pid" || rc=$?
+    pid=
+    [ "$rc" = 0 ] || fail "$command of a file ($kind) rewritten after its validation exited $rc: $(cat "$work/copy.err")"
+    cmp "$work/$command-before.out" "$work/$command-after.out" ||
+      fail "$command of a file ($kind) rewritten after its validation: not what the validated bytes give"
+    [ "$command" = verify ] || cmp "$work/conv-before.svdag" "$work/conv.svdag" ||
+      fail "convert of a file ($kind) rewritten after its validation: not the validated file's DAG"
+  done
+done
 # info of a plain file is as it was: --expand changes nothing
 cmp <("$svodag" info --expand "$work/plain.svdag") "$work/info-plain" || fail "info --expand of a plain file"
 
