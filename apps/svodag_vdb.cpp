@@ -1,7 +1,6 @@
 // svodag-vdb: svodag's commands that use OpenVDB (stats, export --vdb,
 // import --vdb). svodag runs it in its own place for them, with the same
 // arguments (apps/commands.h), so that only these commands load OpenVDB.
-#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -27,10 +26,9 @@ namespace {
 // passes the memory limit (what `task` needs beyond it is checked after).
 SvdagFile readWithin(const std::string& path, const std::string& task, uint64_t memoryLimit,
                      bool expandCompact) {
-  struct stat st {};
-  if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode))
-    checkExpansionFits(path, task + " (a copy of the file)", uint64_t(st.st_size), memoryLimit);
-  return SvdagFile::read(path, expandCompact);
+  return SvdagFile::read(path, expandCompact, [&](uint64_t bytes) {
+    checkExpansionFits(path, task + " (a copy of the file)", bytes, memoryLimit);
+  });
 }
 
 int runStats(const std::string& path, bool json, uint64_t memoryLimit,

@@ -280,13 +280,16 @@ SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
   return openDescriptor(fd, path, expandCompact);
 }
 
-SvdagFile SvdagFile::read(const std::string& path, bool expandCompact) {
+SvdagFile SvdagFile::read(const std::string& path, bool expandCompact,
+                          const std::function<void(uint64_t bytes)>& beforeCopy) {
+  crashPoint("svdag-copy");  // tests/compact_cli_test.sh replaces the file here
   struct stat st {};
   const int fd = openRegularFile(path, st);
   struct Closer {
     int fd;
     ~Closer() { ::close(fd); }
   } closer{fd};
+  if (beforeCopy) beforeCopy(uint64_t(st.st_size));
   SvdagFile file;
   file.path_ = path;
   file.copyBytes_ = uint64_t(st.st_size);

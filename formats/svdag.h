@@ -86,7 +86,10 @@ class SvdagFile {
   // (stats, export --vdb), which a rewrite in place after the validation
   // would lead out of their arrays. What they read is what was validated,
   // whatever happens to the file; the copy costs the file's size.
-  static SvdagFile read(const std::string& path, bool expandCompact = true);
+  // `beforeCopy`, given the size of the file as opened (never of its path,
+  // which may lead elsewhere by then), throws to refuse the copy.
+  static SvdagFile read(const std::string& path, bool expandCompact = true,
+                        const std::function<void(uint64_t bytes)>& beforeCopy = {});
   // The file open as `fd` (mapped; the caller keeps and closes `fd`), so the
   // bytes validated are those of the inode the caller opened, whatever
   // happens to its path; `name` names it in errors.

@@ -127,6 +127,32 @@ for command in stats export; do
   grep -q "c48.svdag: $command (a copy of the file) would need about" "$work/small.err" ||
     fail "$command past --memory: $(cat "$work/small.err")"
 done
+# The copy's size is that of the file opened, not of its path looked at
+# before: a file replaced by rename before the copy opens it (held at
+# svdag-copy) is refused before its copy too, where main copied the larger
+# file whole and only then refused what stats or export would need.
+"$svodag" build "$mesh" -o "$work/large.svdag" --depth 11 2>/dev/null
+for command in stats export; do
+  cp "$work/c48.svdag" "$work/swapped.svdag"
+  cp "$work/large.svdag" "$work/swap-in.svdag"
+  rm -f "$work/swapped.vdb"
+  args=(stats "$work/swapped.svdag" --memory 3M)
+  [ "$command" = stats ] || args=(export --vdb "$work/swapped.svdag" "$work/swapped.vdb" --memory 3M)
+  "$svodag" "${args[@]}" >/dev/null || fail "$command of the small file under --memory 3M"
+  rm -f "$work/swapped.vdb"
+  SVODAG_CRASH_AT=svdag-copy:1:stop "$svodag" "${args[@]}" >/dev/null 2>"$work/swapped.err" &
+  pid=$!
+  wait_stopped "$pid"
+  mv "$work/swap-in.svdag" "$work/swapped.svdag"
+  kill -CONT "$pid"
+  rc=0
+  wait "$pid" || rc=$?
+  pid=
+  [ "$rc" = 2 ] || fail "$command of a file replaced past --memory exited $rc: $(cat "$work/swapped.err")"
+  grep -q "swapped.svdag: $command (a copy of the file) would need about 5.7 MB" "$work/swapped.err" ||
+    fail "$command of a file replaced past --memory: $(cat "$work/swapped.err")"
+  [ ! -e "$work/swapped.vdb" ] || fail "$command of a file replaced past --memory wrote its grid"
+done
 # render traces the mapped levels in place: the same, no picture. stats
 # and export --vdb walk the plain DAG without bounds on its references
 # (main's stats of a plain file rewritten so: SIGSEGV), so they read a
