@@ -208,9 +208,14 @@ VdbSizes measureVdb(const VoxelSet& voxels, const WorldTransform& transform,
   auto grid = makeGrid<openvdb::MaskGrid>(voxels, transform, "svodag", scratchPath);
   VdbSizes sizes;
   sizes.memUsageBytes = grid->memUsage();
-  writeGrid({grid}, scratchPath, scratchPath);
-  sizes.fileBytes = fileBytes(scratchPath);
   std::error_code ignored;
+  try {
+    writeGrid({grid}, scratchPath, scratchPath);
+    sizes.fileBytes = fileBytes(scratchPath);
+  } catch (...) {
+    std::filesystem::remove(scratchPath, ignored);  // a file cut short by a full disk
+    throw;
+  }
   std::filesystem::remove(scratchPath, ignored);
   return sizes;
 }

@@ -153,6 +153,24 @@ for command in stats export; do
     fail "$command of a file replaced past --memory: $(cat "$work/swapped.err")"
   [ ! -e "$work/swapped.vdb" ] || fail "$command of a file replaced past --memory wrote its grid"
 done
+# stats measures a .vdb in the temporary folder: on a full one, an I/O
+# error (exit 5) naming the file, and the file cut short removed (main
+# left svodag-stats-PID.vdb behind). A tmpfs of 64 KiB mounted in a user
+# namespace, where that can be done.
+full_tmp() {
+  unshare -rm sh -c 'mount -t tmpfs -o size=64k none "$0" && rc=0 && TMPDIR="$0" "$@" || rc=$?; echo "exit $rc"; ls -A "$0"' "$@"
+}
+mkdir -p "$work/full"
+if full_tmp "$work/full" true >/dev/null 2>&1; then
+  full_tmp "$work/full" "$svodag" stats "$work/large.svdag" >"$work/full.out" 2>"$work/full.err"
+  # its exit, then what the folder holds after it: nothing
+  [ "$(cat "$work/full.out")" = "exit 5" ] ||
+    fail "stats on a full TMPDIR: $(cat "$work/full.out" "$work/full.err")"
+  grep -q "full/svodag-stats-[0-9]*.vdb: cannot write the grid: No space left on device" "$work/full.err" ||
+    fail "stats on a full TMPDIR: $(cat "$work/full.err")"
+else
+  echo "compact_cli_test: no user namespace here: the full TMPDIR case was not run" >&2
+fi
 # render traces the mapped levels in place: the same, no picture. stats
 # and export --vdb walk the plain DAG without bounds on its references
 # (main's stats of a plain file rewritten so: SIGSEGV), so they read a
