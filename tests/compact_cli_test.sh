@@ -171,6 +171,23 @@ if full_tmp "$work/full" true >/dev/null 2>&1; then
 else
   echo "compact_cli_test: no user namespace here: the full TMPDIR case was not run" >&2
 fi
+# copy_unchanged KIND COMMAND ARGS...: `svodag ARGS` held after the
+# validation of $work/same.svdag (of KIND), which is rewritten meanwhile
+# with its time kept: exit 0, and printed what $work/COMMAND-before.out holds.
+copy_unchanged() {
+  local kind=$1 command=$2 rc=0
+  shift 2
+  SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" "$@" >"$work/$command-after.out" 2>"$work/copy.err" &
+  pid=$!
+  wait_stopped "$pid"
+  rewrite_keeping_time "$work/same.svdag"
+  kill -CONT "$pid"
+  wait "$pid" || rc=$?
+  pid=
+  [ "$rc" = 0 ] || fail "$command of a file ($kind) rewritten after its validation exited $rc: $(cat "$work/copy.err")"
+  cmp "$work/$command-before.out" "$work/$command-after.out" ||
+    fail "$command of a file ($kind) rewritten after its validation: not what the validated bytes give"
+}
 # render traces the mapped levels in place: the same, no picture. stats
 # and export --vdb walk the plain DAG without bounds on its references
 # (main's stats of a plain file rewritten so: SIGSEGV), so they read a
@@ -187,17 +204,7 @@ for kind in c48 plain; do
     [ "$command" = stats ] || args=(export --vdb "$work/same.svdag" "$work/same.vdb")
     "$svodag" "${args[@]}" >"$work/$command-before.out"
     [ "$command" = stats ] || mv "$work/same.vdb" "$work/before.vdb"
-    SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" "${args[@]}" >"$work/$command-after.out" 2>"$work/copy.err" &
-    pid=$!
-    wait_stopped "$pid"
-    rewrite_keeping_time "$work/same.svdag"
-    kill -CONT "$pid"
-    rc=0
-    wait "$pid" || rc=$?
-    pid=
-    [ "$rc" = 0 ] || fail "$command of a file ($kind) rewritten after its validation exited $rc: $(cat "$work/copy.err")"
-    cmp "$work/$command-before.out" "$work/$command-after.out" ||
-      fail "$command of a file ($kind) rewritten after its validation: not what the validated bytes give"
+    copy_unchanged "$kind" "$command" "${args[@]}"
   done
   # The grids compared through import (a .vdb holds a random UUID): under one name
   rm -f "$work/back-after.svdag" "$work/back-before.svdag"
@@ -221,17 +228,7 @@ for kind in c48 plain; do
     [ "$command" = verify ] || args=(convert "$work/same.svdag" -o "$work/conv.svdag" --encoding $encoding)
     "$svodag" "${args[@]}" >"$work/$command-before.out"
     [ "$command" = verify ] || mv "$work/conv.svdag" "$work/conv-before.svdag"
-    SVODAG_CRASH_AT=svdag-validated:1:stop "$svodag" "${args[@]}" >"$work/$command-after.out" 2>"$work/copy.err" &
-    pid=$!
-    wait_stopped "$pid"
-    rewrite_keeping_time "$work/same.svdag"
-    kill -CONT "$pid"
-    rc=0
-    wait "$pid" || rc=$?
-    pid=
-    [ "$rc" = 0 ] || fail "$command of a file ($kind) rewritten after its validation exited $rc: $(cat "$work/copy.err")"
-    cmp "$work/$command-before.out" "$work/$command-after.out" ||
-      fail "$command of a file ($kind) rewritten after its validation: not what the validated bytes give"
+    copy_unchanged "$kind" "$command" "${args[@]}"
     [ "$command" = verify ] || cmp "$work/conv-before.svdag" "$work/conv.svdag" ||
       fail "convert of a file ($kind) rewritten after its validation: not the validated file's DAG"
   done
