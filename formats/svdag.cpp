@@ -282,31 +282,27 @@ SvdagFile SvdagFile::open(const std::string& path, bool expandCompact) {
 
 SvdagFile SvdagFile::read(const std::string& path, bool expandCompact,
                           const std::function<void(uint64_t bytes)>& beforeCopy) {
-  crashPoint("svdag-copy");  // tests/compact_cli_test.sh replaces the file here
-  struct stat st {};
-  const int fd = openRegularFile(path, st);
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
-  if (beforeCopy) beforeCopy(uint64_t(st.st_size));
+  crashPoint("svdag-copy");     // tests/compact_cli_test.sh replaces the file here
+  const InputFile input(path);  // the file copied is this one, whatever its path leads to later
+  if (beforeCopy) beforeCopy(input.bytes());
   SvdagFile file;
   file.path_ = path;
-  file.copyBytes_ = uint64_t(st.st_size);
+  file.copyBytes_ = input.bytes();
   file.copy_.assign(size_t((file.copyBytes_ + 7) / 8) + 1, 0);  // never empty: bytes() picks it
-  uint8_t* out = reinterpret_cast<uint8_t*>(file.copy_.data());
-  for (uint64_t done = 0; done < file.copyBytes_;) {
-    const ssize_t n = ::pread(fd, out + done, size_t(file.copyBytes_ - done), off_t(done));
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) throwIoError(path, "cannot read", errno);
-    if (n == 0) throw Error(ErrorKind::Io, fileChangedMessage(path));  // cut short while read
-    done += uint64_t(n);
+  // Cut short or rewritten while it was copied: the copy may be of two
+  // versions, or end early. Either is the file's change, not its corruption.
+  const auto changed = [&] {
+    struct stat now {};
+    return ::fstat(input.fd(), &now) != 0 || uint64_t(now.st_size) != input.bytes() ||
+           int64_t(now.st_mtim.tv_sec) * 1000000000 + now.st_mtim.tv_nsec != input.mtimeNs();
+  };
+  try {
+    readExactlyAt(input.fd(), path, file.copy_.data(), size_t(file.copyBytes_), 0);
+  } catch (const Error&) {
+    if (changed()) throw Error(ErrorKind::Io, fileChangedMessage(path));
+    throw;
   }
-  // Rewritten while it was copied: the copy may be of two versions.
-  struct stat after {};
-  if (::fstat(fd, &after) != 0 || after.st_size != st.st_size ||
-      after.st_mtim.tv_sec != st.st_mtim.tv_sec || after.st_mtim.tv_nsec != st.st_mtim.tv_nsec)
-    throw Error(ErrorKind::Io, fileChangedMessage(path));
+  if (changed()) throw Error(ErrorKind::Io, fileChangedMessage(path));
   file.contents_ = parseSvdag(file.bytes(), path, expandCompact);
   crashPoint("svdag-validated");
   return file;
